@@ -1,0 +1,1 @@
+"""dmeda_ctrl.analysis: linearisation, stability, loops, observer gain study, reports, benchmarks."""

@@ -1,0 +1,17 @@
+"""``dmeda fmu``: placeholder registration; the owning issue replaces this module."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..errors import DmedaError
+
+HELP = "fmu (under construction)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def run(args: argparse.Namespace) -> int:
+    raise DmedaError("dmeda fmu is not available in this build yet")

@@ -1,0 +1,17 @@
+"""``dmeda track``: placeholder registration; the owning issue replaces this module."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..errors import DmedaError
+
+HELP = "track (under construction)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def run(args: argparse.Namespace) -> int:
+    raise DmedaError("dmeda track is not available in this build yet")

@@ -1,0 +1,301 @@
+"""Configuration of the robot, the controllers and the observer.
+
+All configuration objects are frozen dataclasses validated on construction: non-finite
+values and physically impossible ones (mass <= 0, ...) raise
+:class:`~dmeda_ctrl.errors.ConfigError`.  A :class:`Config` bundles them and can be read
+from / written to TOML::
+
+    [robot]
+    mass = 20.0            # kg
+    [kinematic]
+    kx = 2.8
+    [dynamic]
+    kv = 100.0
+    [eso]
+    beta1 = 40.0
+    beta2 = 400.0
+
+Defaults follow DESIGN.md §3-§5 (the paper's §4.2 values); the ESO default is the
+toolbox's recommended bandwidth-parameterised choice, the paper's gains are
+:meth:`ESOGains.paper`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError
+from .options import (
+    as_float_tuple,
+    check_unknown,
+    from_mapping,
+    require_finite,
+    require_in_range,
+    require_nonnegative,
+    require_positive,
+)
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = [
+    "RobotParameters",
+    "KinematicGains",
+    "DynamicGains",
+    "ESOGains",
+    "Config",
+    "RECOMMENDED_ESO_BANDWIDTH",
+    "load_config",
+    "config_from_dict",
+    "config_to_dict",
+    "config_to_toml",
+    "default_config",
+]
+
+#: Recommended ESO bandwidth ω_o [rad/s] (see the observer gain study, analysis.observer).
+RECOMMENDED_ESO_BANDWIDTH = 20.0
+
+
+@dataclass(frozen=True)
+class RobotParameters:
+    """Physical parameters of the differential-drive robot (DESIGN.md §3).
+
+    Parameters
+    ----------
+    mass : float
+        Robot mass m [kg]. Default 20.
+    inertia : float
+        Yaw moment of inertia I about the axle midpoint [kg·m²]. Default 0.8.
+    wheel_radius : float
+        Wheel radius r [m]. Default 0.04.
+    track_width : float
+        Distance b between the two driving wheels [m] (the paper's "lateral wheelbase").
+        Default 0.25; R = b/2.
+    friction : tuple of 3 float
+        Coulomb friction levels F_c in q-space (x [N], y [N], θ [N·m]). Default (2.1, 1.4, 2.0).
+    disturbance : tuple of 3 float
+        Constant external disturbance ε_d (x [N], y [N], θ [N·m]). Default (5.0, 3.3, 4.5).
+    friction_smoothing : float
+        Velocity scale v_s of the smooth Coulomb law F_c·tanh(q̇/v_s) [m/s]. Default 0.01.
+    com_offset : float
+        Centre-of-mass offset d ahead of the axle [m]. Default 0 (the reduced closed form
+        of §3 holds for d = 0).
+    """
+
+    mass: float = 20.0
+    inertia: float = 0.8
+    wheel_radius: float = 0.04
+    track_width: float = 0.25
+    friction: tuple[float, float, float] = (2.1, 1.4, 2.0)
+    disturbance: tuple[float, float, float] = (5.0, 3.3, 4.5)
+    friction_smoothing: float = 0.01
+    com_offset: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("mass", "inertia", "wheel_radius", "track_width", "friction_smoothing"):
+            object.__setattr__(self, name, require_positive(name, getattr(self, name)))
+        object.__setattr__(self, "com_offset", require_finite("com_offset", self.com_offset))
+        object.__setattr__(self, "friction", as_float_tuple("friction", self.friction, 3, nonnegative=True))
+        object.__setattr__(self, "disturbance", as_float_tuple("disturbance", self.disturbance, 3))
+
+    @property
+    def half_track(self) -> float:
+        """R = b/2 [m]."""
+        return 0.5 * self.track_width
+
+    def as_vector(self) -> list[float]:
+        """Parameter vector in the order of :data:`PARAMETER_NAMES` (plant ``p`` input)."""
+        return [self.mass, self.inertia, self.wheel_radius, self.track_width,
+                *self.friction, *self.disturbance, self.friction_smoothing]
+
+    #: Names of the entries of :meth:`as_vector` (also the plant FMU parameter names).
+    PARAMETER_NAMES = ("mass", "inertia", "wheel_radius", "track_width",
+                       "friction_x", "friction_y", "friction_theta",
+                       "disturbance_x", "disturbance_y", "disturbance_theta",
+                       "friction_smoothing")
+
+
+@dataclass(frozen=True)
+class KinematicGains:
+    """Gains of the Kanayama kinematic controller (DESIGN.md §5).
+
+    Parameters
+    ----------
+    kx : float
+        Longitudinal gain k_x (paper k_0) [1/s]. Default 2.8.
+    ky : float
+        Lateral gain k_y (paper k_t) [1/m²]. Default 50.
+    ktheta : float
+        Heading gain k_θ (paper k_th) [1/m]. Default 6.5.
+    """
+
+    kx: float = 2.8
+    ky: float = 50.0
+    ktheta: float = 6.5
+
+    def __post_init__(self) -> None:
+        for name in ("kx", "ky", "ktheta"):
+            object.__setattr__(self, name, require_positive(name, getattr(self, name)))
+
+
+@dataclass(frozen=True)
+class DynamicGains:
+    """Gains K_f = diag(kv, komega) of the dynamic (velocity) controller [1/s]."""
+
+    kv: float = 100.0
+    komega: float = 100.0
+
+    def __post_init__(self) -> None:
+        for name in ("kv", "komega"):
+            object.__setattr__(self, name, require_positive(name, getattr(self, name)))
+
+
+@dataclass(frozen=True)
+class ESOGains:
+    """Gains of the second-order ESO on each velocity channel (DESIGN.md §4).
+
+    Parameters
+    ----------
+    beta1 : float
+        Velocity-estimate gain β1 [1/s].
+    beta2 : float
+        Disturbance-estimate gain β2 [1/s²].
+    alpha : float
+        ``fal`` exponent α in (0, 1]; 1 gives the linear ESO.
+    delta : float
+        ``fal`` linear-zone half width δ > 0.
+
+    Notes
+    -----
+    The default is the bandwidth parameterisation β1 = 2ω_o, β2 = ω_o² with
+    ω_o = :data:`RECOMMENDED_ESO_BANDWIDTH`. The paper's gains are
+    :meth:`ESOGains.paper` (β1 = 160, β2 = 110).
+    """
+
+    beta1: float = 2.0 * RECOMMENDED_ESO_BANDWIDTH
+    beta2: float = RECOMMENDED_ESO_BANDWIDTH ** 2
+    alpha: float = 1.0
+    delta: float = 0.01
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "beta1", require_positive("beta1", self.beta1))
+        object.__setattr__(self, "beta2", require_positive("beta2", self.beta2))
+        object.__setattr__(self, "alpha", require_in_range("alpha", self.alpha, 0.0, 1.0, low_open=True))
+        object.__setattr__(self, "delta", require_positive("delta", self.delta))
+
+    @classmethod
+    def from_bandwidth(cls, omega_o: float, alpha: float = 1.0, delta: float = 0.01) -> "ESOGains":
+        """Gains β1 = 2ω_o, β2 = ω_o² (double observer pole at −ω_o, Gao 2003)."""
+        w = require_positive("eso bandwidth", omega_o)
+        return cls(beta1=2.0 * w, beta2=w * w, alpha=alpha, delta=delta)
+
+    @classmethod
+    def paper(cls) -> "ESOGains":
+        """The paper's gains b0 = −160, bt = −110, i.e. β1 = 160, β2 = 110."""
+        return cls(beta1=160.0, beta2=110.0)
+
+    @property
+    def is_linear(self) -> bool:
+        """True when α = 1 (linear ESO)."""
+        return math.isclose(self.alpha, 1.0)
+
+    @property
+    def linear_zone_beta2(self) -> float:
+        """Effective β2·δ^(α−1) of the ``fal`` ESO inside its linear zone |e| <= δ."""
+        return self.beta2 * self.delta ** (self.alpha - 1.0)
+
+
+@dataclass(frozen=True)
+class Config:
+    """Complete configuration: robot, kinematic, dynamic and ESO sections."""
+
+    robot: RobotParameters = field(default_factory=RobotParameters)
+    kinematic: KinematicGains = field(default_factory=KinematicGains)
+    dynamic: DynamicGains = field(default_factory=DynamicGains)
+    eso: ESOGains = field(default_factory=ESOGains)
+
+
+_SECTIONS = {"robot": RobotParameters, "kinematic": KinematicGains,
+             "dynamic": DynamicGains, "eso": ESOGains}
+
+
+def default_config() -> Config:
+    """The default configuration (paper parameters, recommended ESO)."""
+    return Config()
+
+
+def config_from_dict(data: Mapping[str, Any]) -> Config:
+    """Build a :class:`Config` from nested mappings (e.g. parsed TOML)."""
+    if not isinstance(data, Mapping):
+        raise ConfigError("configuration must be a table of sections")
+    check_unknown(data, list(_SECTIONS), "configuration (top level)")
+    parts = {}
+    for name, cls in _SECTIONS.items():
+        section = data.get(name, {})
+        if not isinstance(section, Mapping):
+            raise ConfigError(f"[{name}] must be a table, got {type(section).__name__}")
+        parts[name] = from_mapping(cls, section, where=f"[{name}]")
+    return Config(**parts)
+
+
+def config_to_dict(config: Config) -> dict[str, dict[str, Any]]:
+    """Nested plain-Python dict of *config* (tuples become lists)."""
+    out: dict[str, dict[str, Any]] = {}
+    for name in _SECTIONS:
+        section = dataclasses.asdict(getattr(config, name))
+        out[name] = {k: list(v) if isinstance(v, tuple) else v for k, v in section.items()}
+    return out
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, int):
+        return str(value)
+    return '"' + str(value).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def config_to_toml(config: Config) -> str:
+    """Serialise *config* to TOML text that :func:`load_config` reads back unchanged."""
+    lines: list[str] = []
+    for name, section in config_to_dict(config).items():
+        lines.append(f"[{name}]")
+        lines.extend(f"{key} = {_toml_value(val)}" for key, val in section.items())
+        lines.append("")
+    return "\n".join(lines)
+
+
+def load_config(path: str | os.PathLike[str]) -> Config:
+    """Read a TOML configuration file.
+
+    Raises
+    ------
+    ConfigError
+        The file cannot be parsed, has unknown sections/keys or invalid values.
+    FileNotFoundError
+        The file does not exist.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"configuration file not found: {p}")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+    try:
+        return config_from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {exc}") from None

@@ -1,0 +1,1 @@
+"""dmeda_ctrl.models: symbolic CasADi models (robot, ESO, controllers, closed loop)."""

@@ -1,0 +1,1 @@
+"""dmeda_ctrl.planners: grid maps, A*, MMAS, DE-MMACO, baselines, trajectories, continuous optimisers."""

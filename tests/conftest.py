@@ -1,0 +1,42 @@
+"""Shared pytest fixtures."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import matplotlib
+import pytest
+
+matplotlib.use("Agg")
+
+REPO = Path(__file__).resolve().parents[1]
+#: Third-party benchmark data beside the checkout (may be absent outside the dev setup).
+SHARED_BENCHMARKS = REPO.parent / "shared" / "benchmarks" / "movingai"
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
+
+
+def run_cli(*args: str, check: bool = False, timeout: float = 600) -> subprocess.CompletedProcess:
+    """Run ``dmeda ARGS`` in a subprocess with the current interpreter."""
+    env = dict(os.environ, MPLBACKEND="Agg")
+    proc = subprocess.run([sys.executable, "-m", "dmeda_ctrl", *args], capture_output=True, text=True,
+                          env=env, timeout=timeout)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"dmeda {' '.join(args)} failed ({proc.returncode}):\n{proc.stderr}")
+    return proc
+
+
+@pytest.fixture
+def cli():
+    """The :func:`run_cli` helper as a fixture."""
+    return run_cli
+
+
+@pytest.fixture(scope="session")
+def movingai_dir() -> Path:
+    """Folder of the Moving AI benchmarks in ../shared; skips if absent."""
+    if not SHARED_BENCHMARKS.is_dir():
+        pytest.skip("shared Moving AI benchmarks not available")
+    return SHARED_BENCHMARKS

@@ -1,0 +1,116 @@
+"""The ``dmeda`` command line: help, version, errors, JSON helper."""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+from contextlib import redirect_stdout
+
+import pytest
+
+from dmeda_ctrl import __version__
+from dmeda_ctrl.cli import COMMANDS, emit, parse_point
+
+
+def test_version(cli):
+    proc = cli("--version")
+    assert proc.returncode == 0
+    assert proc.stdout.strip() == f"dmeda {__version__}"
+
+
+def test_help_lists_every_command(cli):
+    proc = cli("--help")
+    assert proc.returncode == 0
+    for name in COMMANDS:
+        assert name in proc.stdout
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_subcommand_help(cli, name):
+    proc = cli(name, "--help")
+    assert proc.returncode == 0, proc.stderr
+    assert f"usage: dmeda {name}" in proc.stdout
+
+
+def test_unknown_command_is_one_line_exit_2(cli):
+    proc = cli("frobnicate")
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "invalid choice" in lines[0]
+    assert proc.stdout == ""
+
+
+def test_no_command_is_usage_error(cli):
+    proc = cli()
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_bad_option_value_exit_2(cli):
+    proc = cli("demo", "--out", "x", "--seed", "notanint")
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert "--seed" in proc.stderr
+
+
+def test_bad_config_file_exit_2(cli, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[robot]\nmas = 3\n")
+    proc = cli("demo", "--config", str(bad), "--out", str(tmp_path / "o"), "--stages", "config")
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1
+    assert "did you mean 'mass'" in lines[0]
+    assert not (tmp_path / "o").exists()
+
+
+def test_missing_config_file_exit_2(cli, tmp_path):
+    proc = cli("demo", "--config", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2
+    assert "not found" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_emit_json_is_one_object():
+    args = argparse.Namespace(json=True)
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        emit(args, {"a": 1.5, "nan": float("nan"), "t": (1, 2)})
+    out = buf.getvalue()
+    assert out.count("\n") == 1
+    assert json.loads(out) == {"a": 1.5, "nan": None, "t": [1, 2]}
+
+
+def test_emit_text_default():
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        emit(argparse.Namespace(json=False), {"a": 1})
+    assert buf.getvalue() == "a: 1\n"
+
+
+def test_parse_point():
+    assert parse_point("3,4") == (3, 4)
+    assert parse_point("1, 2, 3") == (1, 2, 3)
+    with pytest.raises(argparse.ArgumentTypeError, match="X,Y"):
+        parse_point("1")
+    with pytest.raises(argparse.ArgumentTypeError, match="integers"):
+        parse_point("a,b")
+
+
+def test_demo_config_stage_atomic(cli, tmp_path):
+    out = tmp_path / "demo"
+    proc = cli("demo", "--out", str(out), "--stages", "config", "--json")
+    assert proc.returncode == 0, proc.stderr
+    payload = json.loads(proc.stdout)
+    assert payload["stages"]["config"]["files"] == ["config.toml"]
+    assert (out / "config.toml").is_file() and (out / "summary.json").is_file()
+    leftovers = [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    assert leftovers == []
+
+
+def test_demo_unknown_stage(cli, tmp_path):
+    proc = cli("demo", "--out", str(tmp_path / "o"), "--stages", "confg")
+    assert proc.returncode == 2
+    assert "unknown demo stage 'confg'" in proc.stderr
+    assert not (tmp_path / "o").exists()
