@@ -1,0 +1,1 @@
+"""Paper-reproduction benchmarks behind ``dmeda bench``."""
