@@ -1,0 +1,277 @@
+"""Reading and writing grid maps and Moving AI scenario files.
+
+Formats (DESIGN.md §9):
+
+* Moving AI ``.map``: ``type octile`` / ``height H`` / ``width W`` / ``map`` then H rows of
+  W characters; passable ``.`` ``G`` ``S``, blocked ``@`` ``O`` ``T`` ``W``.
+* text grid: one row per line, ``.`` free, ``#`` or ``@`` blocked (y = 0 is the first line).
+* ``.npy``: 2-D ``(H, W)`` or 3-D ``(D, H, W)`` array, nonzero = blocked.
+* PNG (any image pillow reads): grey level < 128 = blocked (dark = obstacle).
+* Moving AI scenario (``.scen``): ``version 1`` then tab-separated
+  ``bucket map width height start_x start_y goal_x goal_y optimal_length``.
+
+Every malformed input raises :class:`~dmeda_ctrl.errors.MapError` with one line naming
+the file and, for text formats, the line number.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dmeda_ctrl.errors import MapError
+from dmeda_ctrl.io import atomic_path, atomic_write_text
+
+from .grid import GridMap, grid_map
+
+__all__ = [
+    "load_map", "read_movingai_map", "read_text_grid", "read_npy_map", "read_image_map",
+    "parse_movingai_map", "parse_text_grid", "save_map", "format_text_grid", "format_movingai_map",
+    "ScenarioProblem", "read_scenario",
+]
+
+MOVINGAI_FREE = frozenset(".GS")
+MOVINGAI_BLOCKED = frozenset("@OTW")
+TEXT_FREE = frozenset(".")
+TEXT_BLOCKED = frozenset("#@")
+
+
+def _read_text(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise MapError(f"{path}: not a text file (cannot decode as UTF-8)") from None
+
+
+def _rows_to_array(rows: list[tuple[int, str]], free: frozenset, blocked: frozenset,
+                   where: str) -> np.ndarray:
+    if not rows:
+        raise MapError(f"{where}: empty map (no rows)")
+    width = len(rows[0][1])
+    if width == 0:
+        raise MapError(f"{where}: empty map (first row has no cells)")
+    arr = np.zeros((len(rows), width), dtype=bool)
+    for r, (lineno, text) in enumerate(rows):
+        if len(text) != width:
+            raise MapError(f"{where}, line {lineno}: row has {len(text)} cells, expected {width} "
+                           "(ragged map)")
+        for c, ch in enumerate(text):
+            if ch in blocked:
+                arr[r, c] = True
+            elif ch not in free:
+                allowed = "".join(sorted(free | blocked))
+                raise MapError(f"{where}, line {lineno}, column {c + 1}: unknown map character "
+                               f"{ch!r} (allowed: {allowed})")
+    return arr
+
+
+def parse_text_grid(text: str, where: str = "text grid") -> np.ndarray:
+    """Boolean obstacle array from text-grid content (``.`` free, ``#``/``@`` blocked).
+
+    Trailing whitespace on a line and blank lines at the end are ignored; blank lines
+    inside the grid make it ragged.
+    """
+    lines = text.splitlines()
+    while lines and not lines[-1].strip():
+        lines.pop()
+    rows = [(i + 1, line.rstrip()) for i, line in enumerate(lines)]
+    return _rows_to_array(rows, TEXT_FREE, TEXT_BLOCKED, where)
+
+
+def parse_movingai_map(text: str, where: str = "Moving AI map") -> np.ndarray:
+    """Boolean obstacle array from Moving AI ``.map`` content (header checked)."""
+    lines = text.splitlines()
+    header: dict[str, str] = {}
+    body_start = None
+    for i, line in enumerate(lines):
+        words = line.split()
+        if not words:
+            continue
+        if words[0] == "map" and len(words) == 1:
+            body_start = i + 1
+            break
+        if len(words) != 2 or words[0] not in ("type", "height", "width"):
+            raise MapError(f"{where}, line {i + 1}: expected 'type', 'height', 'width' or 'map' "
+                           f"header, got {line.strip()!r}")
+        header[words[0]] = words[1]
+    if body_start is None:
+        raise MapError(f"{where}: missing 'map' line after the header")
+    try:
+        height, width = int(header["height"]), int(header["width"])
+    except KeyError as exc:
+        raise MapError(f"{where}: header lacks {exc.args[0]!r}") from None
+    except ValueError:
+        raise MapError(f"{where}: height/width must be integers") from None
+    if height <= 0 or width <= 0:
+        raise MapError(f"{where}: empty map (height {height}, width {width})")
+    body = lines[body_start:]
+    while body and not body[-1].strip():
+        body.pop()
+    if len(body) != height:
+        raise MapError(f"{where}: header says height {height} but {len(body)} map rows follow")
+    rows = [(body_start + 1 + i, line.rstrip("\r\n")) for i, line in enumerate(body)]
+    arr = _rows_to_array(rows, MOVINGAI_FREE, MOVINGAI_BLOCKED, where)
+    if arr.shape[1] != width:
+        raise MapError(f"{where}, line {body_start + 1}: row has {arr.shape[1]} cells, "
+                       f"header says width {width}")
+    return arr
+
+
+def read_movingai_map(path: str | os.PathLike[str]) -> GridMap:
+    """Read a Moving AI ``.map`` file."""
+    p = Path(path)
+    return GridMap(parse_movingai_map(_read_text(p), where=str(p)), name=p.name)
+
+
+def read_text_grid(path: str | os.PathLike[str]) -> GridMap:
+    """Read a text grid file (``.`` free, ``#``/``@`` blocked)."""
+    p = Path(path)
+    return GridMap(parse_text_grid(_read_text(p), where=str(p)), name=p.name)
+
+
+def read_npy_map(path: str | os.PathLike[str]) -> GridMap:
+    """Read a ``.npy`` occupancy array (2-D or 3-D, nonzero = blocked)."""
+    p = Path(path)
+    try:
+        arr = np.load(p, allow_pickle=False)
+    except ValueError as exc:
+        raise MapError(f"{p}: not a plain .npy array ({exc})") from None
+    if arr.ndim not in (2, 3):
+        raise MapError(f"{p}: .npy map must be 2-D or 3-D, got shape {arr.shape}")
+    return grid_map(arr, name=p.name)
+
+
+def read_image_map(path: str | os.PathLike[str], threshold: int = 128) -> GridMap:
+    """Read an image (PNG, ...) as a map: grey level below *threshold* = blocked."""
+    from PIL import Image, UnidentifiedImageError
+
+    p = Path(path)
+    try:
+        with Image.open(p) as img:
+            grey = np.asarray(img.convert("L"))
+    except UnidentifiedImageError:
+        raise MapError(f"{p}: not an image pillow can read") from None
+    if grey.size == 0:
+        raise MapError(f"{p}: empty image")
+    return GridMap(grey < threshold, name=p.name)
+
+
+def load_map(path: str | os.PathLike[str]) -> GridMap:
+    """Read a map, choosing the reader from the suffix (and the content for text files).
+
+    ``.npy`` -> :func:`read_npy_map`; ``.png/.bmp/.gif/.jpg`` -> :func:`read_image_map`;
+    ``.map`` or a file starting with ``type`` -> :func:`read_movingai_map`; anything else
+    -> :func:`read_text_grid`.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise MapError(f"map file not found: {p}")
+    if p.is_dir():
+        raise MapError(f"map path is a directory: {p}")
+    suffix = p.suffix.lower()
+    if suffix == ".npy":
+        return read_npy_map(p)
+    if suffix in (".png", ".bmp", ".gif", ".jpg", ".jpeg", ".tif", ".tiff"):
+        return read_image_map(p)
+    text = _read_text(p)
+    if suffix == ".map" or text.lstrip().startswith("type "):
+        return GridMap(parse_movingai_map(text, where=str(p)), name=p.name)
+    return GridMap(parse_text_grid(text, where=str(p)), name=p.name)
+
+
+def format_text_grid(grid: GridMap) -> str:
+    """Text-grid form of a 2-D map (``.`` free, ``#`` blocked)."""
+    _require_2d(grid, "text grid")
+    return "\n".join("".join("#" if b else "." for b in row) for row in grid.blocked) + "\n"
+
+
+def format_movingai_map(grid: GridMap) -> str:
+    """Moving AI ``.map`` form of a 2-D map (``.`` free, ``@`` blocked)."""
+    _require_2d(grid, "Moving AI map")
+    h, w = grid.shape
+    body = "\n".join("".join("@" if b else "." for b in row) for row in grid.blocked)
+    return f"type octile\nheight {h}\nwidth {w}\nmap\n{body}\n"
+
+
+def _require_2d(grid: GridMap, fmt: str) -> None:
+    if grid.ndim != 2:
+        raise MapError(f"the {fmt} format holds 2-D maps only; save 3-D maps as .npy")
+
+
+def save_map(grid: GridMap, path: str | os.PathLike[str]) -> Path:
+    """Write *grid* (atomically); format from the suffix: ``.map``, ``.npy``, ``.png``, else text."""
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix == ".npy":
+        with atomic_path(p) as tmp:
+            with open(tmp, "wb") as fh:
+                np.save(fh, grid.blocked.astype(np.uint8))
+        return p
+    if suffix == ".png":
+        from PIL import Image
+
+        _require_2d(grid, "PNG")
+        with atomic_path(p) as tmp:
+            Image.fromarray(np.where(grid.blocked, 0, 255).astype(np.uint8), mode="L").save(tmp, format="PNG")
+        return p
+    if suffix == ".map":
+        return atomic_write_text(p, format_movingai_map(grid))
+    return atomic_write_text(p, format_text_grid(grid))
+
+
+@dataclass(frozen=True)
+class ScenarioProblem:
+    """One line of a Moving AI scenario file.
+
+    ``optimal_length == 0`` with ``start != goal`` marks an unreachable goal (gppc2021).
+    """
+
+    bucket: int
+    map: str
+    width: int
+    height: int
+    start: tuple[int, int]
+    goal: tuple[int, int]
+    optimal_length: float
+    line: int
+
+    @property
+    def unreachable(self) -> bool:
+        """True when the file marks the goal as unreachable (length 0, start != goal)."""
+        return self.optimal_length == 0 and self.start != self.goal
+
+
+def read_scenario(path: str | os.PathLike[str]) -> list[ScenarioProblem]:
+    """Read a Moving AI scenario file (``version 1``; fields tab- or space-separated)."""
+    p = Path(path)
+    if not p.exists():
+        raise MapError(f"scenario file not found: {p}")
+    lines = _read_text(p).splitlines()
+    out: list[ScenarioProblem] = []
+    start = 0
+    if lines and lines[0].split()[:1] == ["version"]:
+        version = lines[0].split()[1:2]
+        if version not in (["1"], ["1.0"]):
+            raise MapError(f"{p}, line 1: unsupported scenario version {' '.join(version)!r}")
+        start = 1
+    for i in range(start, len(lines)):
+        line = lines[i]
+        if not line.strip():
+            continue
+        fields = line.split("\t") if "\t" in line else line.split()
+        fields = [f.strip() for f in fields]
+        if len(fields) != 9:
+            raise MapError(f"{p}, line {i + 1}: expected 9 fields (bucket map width height sx sy gx gy "
+                           f"optimal_length), got {len(fields)}")
+        try:
+            bucket, width, height, sx, sy, gx, gy = (int(fields[j]) for j in (0, 2, 3, 4, 5, 6, 7))
+            opt = float(fields[8])
+        except ValueError:
+            raise MapError(f"{p}, line {i + 1}: non-numeric field in {line.strip()!r}") from None
+        out.append(ScenarioProblem(bucket, fields[1], width, height, (sx, sy), (gx, gy), opt, i + 1))
+    if not out:
+        raise MapError(f"{p}: scenario file has no problems")
+    return out
