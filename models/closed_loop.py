@@ -1,0 +1,374 @@
+"""The DME-DA closed loop assembled symbolically: plant + ESO + kinematic + velocity controller.
+
+State ``x`` (see :attr:`ClosedLoop.state_names`)::
+
+    x = (x, y, theta, v, omega,                 plant (5)
+         z1_v, z1_omega, z2_v, z2_omega,        ESO (4)
+         <controller states>,                   VelocityControllerModel.state_names
+         <delay states>)                        Padé states, only when options.delay > 0
+
+Parameters ``p`` (see :attr:`ClosedLoop.parameter_names`)::
+
+    p = (mass, ..., friction_smoothing,         plant (11, RobotParameters order)
+         kx, ky, ktheta,                        kinematic gains
+         eso_beta1, eso_beta2,                  ESO gains (both channels)
+         <controller parameters>)               e.g. kv, komega for DME-DA
+
+Signal flow inside ``f(x, t, p)``::
+
+    ref = reference(t);  w = disturbance(t);  y = V ⊙ (1 + noise)
+    V_c = kinematic(q, ref);  V̇_c = kinematic_rate(q, y, ref)
+    τ   = sat(velocity_controller(xc, y, V_c, V̇_c, z or 0, k))
+    ż   = eso(z, y, M̄_nom⁻¹ B̄_nom τ)           (the ESO sees the *commanded* torque)
+    ẋ_plant = plant(x_plant, τ_applied, p_plant, w)
+
+``τ_applied = τ`` without delay; with ``options.delay = T > 0`` the continuous model uses a
+Padé approximant of ``e^{−sT}`` per torque channel (order ``options.pade_order``; order 2:
+``ξ̈ b + ξ̇ a + ξ = τ``, ``τ_applied = τ − 2a ξ̇``, ``a = T/2``, ``b = T²/12``), while the
+fixed-step simulator can instead apply the exact delay with a shift register on
+:attr:`ClosedLoop.core` (see :mod:`.simulate`).  Measurement noise enters through the extra
+``noise`` input (2, multiplicative factors) of :attr:`ClosedLoop.f_noisy`; ``f`` has it at 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from dmeda_ctrl.config import Config, default_config
+from dmeda_ctrl.errors import ModelError
+from dmeda_ctrl.options import require_finite, require_nonnegative, require_positive
+
+from .disturbance import DisturbanceProfile, DisturbanceSpec, disturbance_from_spec
+from .dynamic import dme_da_controller
+from .eso import ESO_STATE_NAMES, eso_rhs
+from .kinematic import kinematic_law, kinematic_rate, tracking_errors
+from .plant import PARAMETER_NAMES, STATE_NAMES, control_acceleration, plant_model
+from .reference import Reference, circle_reference, reference_from_spec
+from .velocity import VelocityControllerModel, get_velocity_controller
+
+__all__ = [
+    "ClosedLoopOptions",
+    "ClosedLoop",
+    "closed_loop",
+    "KINEMATIC_PARAM_NAMES",
+    "ESO_PARAM_NAMES",
+    "OUTPUT_NAMES",
+    "pade_delay",
+]
+
+KINEMATIC_PARAM_NAMES = ("kx", "ky", "ktheta")
+ESO_PARAM_NAMES = ("eso_beta1", "eso_beta2")
+#: Outputs of :attr:`ClosedLoop.outputs` (in order).
+OUTPUT_NAMES = ("ref", "vc", "dvc", "tau", "tau_applied", "z2", "xt", "e")
+
+
+@dataclass(frozen=True)
+class ClosedLoopOptions:
+    """Options of the closed loop (all off by default).
+
+    Parameters
+    ----------
+    torque_limit : float or None
+        Symmetric wheel-torque saturation |τ_i| ≤ limit [N·m] (applied to the command,
+        before the delay; the ESO sees the saturated torque). ``None``: no limit.
+    delay : float
+        Actuation delay T ≥ 0 [s] between the commanded and the applied torque.
+    pade_order : int
+        Order (1 or 2) of the Padé approximant representing the delay in the continuous
+        model :attr:`ClosedLoop.f`.
+    noise : float
+        Multiplicative uniform measurement noise on (v, ω): ``y = V ⊙ (1 + n)``,
+        ``n ~ U(−noise, noise)`` per channel, drawn once per fixed step (fixed-step only).
+    use_eso : bool
+        Feed the ESO state to the velocity controller (True) or zeros (no compensation;
+        the observer still runs so its estimate can be inspected).
+    """
+
+    torque_limit: float | None = None
+    delay: float = 0.0
+    pade_order: int = 2
+    noise: float = 0.0
+    use_eso: bool = True
+
+    def __post_init__(self) -> None:
+        if self.torque_limit is not None:
+            object.__setattr__(self, "torque_limit", require_positive("torque_limit", self.torque_limit))
+        object.__setattr__(self, "delay", require_nonnegative("delay", self.delay))
+        object.__setattr__(self, "noise", require_nonnegative("noise", self.noise))
+        if self.pade_order not in (1, 2):
+            raise ModelError(f"pade_order must be 1 or 2, got {self.pade_order!r}")
+        if not isinstance(self.use_eso, bool):
+            raise ModelError(f"use_eso must be True or False, got {self.use_eso!r}")
+
+
+def pade_delay(tau, xd, delay: float, order: int = 2):
+    """Padé approximant of a pure delay on a 2-vector.
+
+    Parameters
+    ----------
+    tau : casadi expression (2,)
+        Delay input (commanded torque).
+    xd : casadi expression (2·order,)
+        Delay states, per channel ``order`` consecutive entries.
+    delay : float
+        T > 0 [s].
+    order : int
+        1: ``G = (1 − sT/2)/(1 + sT/2)``; 2: ``(1 − sT/2 + s²T²/12)/(1 + sT/2 + s²T²/12)``.
+
+    Returns
+    -------
+    (tau_applied, xd_dot) : casadi expressions (2,), (2·order,)
+    """
+    outs, rates = [], []
+    for i in range(2):
+        if order == 1:
+            xi = xd[i]
+            outs.append(2.0 * xi - tau[i])
+            rates.append(2.0 / delay * (tau[i] - xi))
+        else:
+            a, b = 0.5 * delay, delay * delay / 12.0
+            x1, x2 = xd[2 * i], xd[2 * i + 1]
+            outs.append(tau[i] - 2.0 * a * x2)
+            rates += [x2, (tau[i] - x1 - a * x2) / b]
+    return ca.vertcat(*outs), ca.vertcat(*rates)
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """A frozen closed loop: named CasADi Functions plus its layout and defaults.
+
+    Attributes
+    ----------
+    f : casadi.Function
+        ``closed_loop(x, t, p) -> xdot`` (noise-free continuous model, Padé delay states).
+    f_noisy : casadi.Function
+        ``closed_loop_noisy(x, t, p, noise[2]) -> xdot``.
+    core : casadi.Function
+        ``closed_loop_core(x_core, t, p, noise, tau_applied) -> (xdot_core, tau)`` on the
+        states without delay states; the applied torque is an input (sampled delays,
+        co-simulation).
+    outputs : casadi.Function
+        ``closed_loop_outputs(x, t, p, noise) -> (ref[7], vc[2], dvc[2], tau[2],
+        tau_applied[2], z2[2], xt[2], e[3])`` — reference, kinematic command and its
+        derivative, commanded (saturated) torque, applied torque, ESO disturbance
+        estimate, true lumped disturbance ``plant.disturbance``, frame errors (e_x, e_y, e_θ).
+    state_names, parameter_names : tuple of str
+    n_core : int
+        Number of states without the delay states (plant + ESO + controller).
+    reference : Reference
+    disturbance : DisturbanceSpec
+    controller : VelocityControllerModel
+    options : ClosedLoopOptions
+    config : Config
+    """
+
+    f: ca.Function
+    f_noisy: ca.Function
+    core: ca.Function
+    outputs: ca.Function
+    state_names: tuple[str, ...]
+    parameter_names: tuple[str, ...]
+    n_core: int
+    p0: np.ndarray = field(repr=False)
+    reference: Reference = field(repr=False)
+    disturbance: DisturbanceSpec = field(repr=False)
+    controller: VelocityControllerModel = field(repr=False)
+    options: ClosedLoopOptions = field(default_factory=ClosedLoopOptions)
+    config: Config = field(default_factory=default_config, repr=False)
+
+    @property
+    def n_states(self) -> int:
+        """Number of states of ``f``."""
+        return len(self.state_names)
+
+    @property
+    def t0(self) -> float:
+        """Start time of the reference [s]."""
+        return float(self.reference.t0)
+
+    def state_index(self, name: str) -> int:
+        """Index of state *name* (raises ModelError naming the valid ones)."""
+        if name not in self.state_names:
+            raise ModelError(f"unknown state {name!r}; states: {', '.join(self.state_names)}")
+        return self.state_names.index(name)
+
+    def parameters(self, **values: float) -> np.ndarray:
+        """A copy of :attr:`p0` with named entries replaced (``kv=80, eso_beta1=40``)."""
+        p = np.array(self.p0, dtype=float)
+        for name, value in values.items():
+            if name not in self.parameter_names:
+                raise ModelError(f"unknown closed-loop parameter {name!r}; "
+                                 f"parameters: {', '.join(self.parameter_names)}")
+            p[self.parameter_names.index(name)] = require_finite(name, value)
+        return p
+
+    def x0(self, initial_offset: float = 0.0, heading_offset: float = 0.0,
+           at_rest: bool = False) -> np.ndarray:
+        """Initial state at the reference's start pose.
+
+        Parameters
+        ----------
+        initial_offset : float
+            Lateral offset [m], positive to the left of the reference heading.
+        heading_offset : float
+            Heading offset [rad] added to θ_r(t0).
+        at_rest : bool
+            Start with V = 0 instead of the reference velocities (v_r, ω_r)(t0).
+
+        The ESO starts at ``z1 = V(0)``, ``z2 = 0``; controller states at their ``x0``,
+        delay states at 0.
+        """
+        off = require_finite("initial_offset", initial_offset)
+        dth = require_finite("heading_offset", heading_offset)
+        r = self.reference.evaluate(self.t0)
+        th = r[2]
+        pose = [r[0] - off * np.sin(th), r[1] + off * np.cos(th), th + dth]
+        vel = [0.0, 0.0] if at_rest else [r[3], r[4]]
+        n_delay = self.n_states - self.n_core
+        return np.array([*pose, *vel, *vel, 0.0, 0.0, *self.controller.x0, *np.zeros(n_delay)])
+
+    def rhs(self, x, t: float, p=None) -> np.ndarray:
+        """Numeric ``ẋ`` (NumPy in/out)."""
+        p = self.p0 if p is None else p
+        return np.asarray(self.f(x, t, p), dtype=float).ravel()
+
+
+def _as_disturbance(spec: Any) -> DisturbanceSpec:
+    if spec is None:
+        return disturbance_from_spec("constant")
+    if isinstance(spec, DisturbanceSpec):
+        return spec
+    if isinstance(spec, DisturbanceProfile):
+        return DisturbanceSpec(spec.name, spec, True)
+    if isinstance(spec, str):
+        return disturbance_from_spec(spec)
+    raise ModelError(f"disturbance must be a DisturbanceSpec, DisturbanceProfile or one of "
+                     f"'none', 'constant', 'square'; got {type(spec).__name__}")
+
+
+def _as_reference(reference: Any) -> Reference:
+    if reference is None:
+        return circle_reference()
+    if isinstance(reference, Reference):
+        return reference
+    if isinstance(reference, str):
+        return reference_from_spec(reference)
+    raise ModelError(f"reference must be a Reference or 'line'/'circle'/PATH.json, "
+                     f"got {type(reference).__name__}")
+
+
+def _kinematic_functions() -> tuple[ca.Function, ca.Function]:
+    q, ref, vel, k = ca.SX.sym("q", 3), ca.SX.sym("ref", 7), ca.SX.sym("V", 2), ca.SX.sym("k", 3)
+    law = ca.Function("kinematic_p", [q, ref, k], [kinematic_law(q, ref, k[0], k[1], k[2])])
+    rate = ca.Function("kinematic_rate_p", [q, vel, ref, k],
+                       [kinematic_rate(q, vel, ref, k[0], k[1], k[2])])
+    return law, rate
+
+
+def closed_loop(config: Config | None = None, reference: Reference | str | None = None,
+                disturbance_spec: DisturbanceSpec | DisturbanceProfile | str | None = None,
+                velocity_controller: VelocityControllerModel | str | None = None,
+                options: ClosedLoopOptions | None = None) -> ClosedLoop:
+    """Assemble the closed loop symbolically (SX) and freeze it into named Functions.
+
+    Parameters
+    ----------
+    config : Config, optional
+        Robot parameters (plant defaults and the controllers' nominal model), kinematic,
+        dynamic and ESO gains. Default :func:`~dmeda_ctrl.config.default_config`.
+    reference : Reference or str, optional
+        Reference trajectory (default: the circle) or ``"line"``/``"circle"``/path.
+    disturbance_spec : DisturbanceSpec, DisturbanceProfile or str, optional
+        Default ``"constant"`` (the paper's ε_d); a bare profile is added on top of ε_d.
+    velocity_controller : VelocityControllerModel or str, optional
+        Default DME-DA (:func:`~.dynamic.dme_da_controller`); a name is looked up in
+        :data:`~.velocity.VELOCITY_CONTROLLERS`.
+    options : ClosedLoopOptions, optional
+
+    Returns
+    -------
+    ClosedLoop
+    """
+    config = config or default_config()
+    reference = _as_reference(reference)
+    dist = _as_disturbance(disturbance_spec)
+    if velocity_controller is None:
+        velocity_controller = dme_da_controller(config)
+    elif isinstance(velocity_controller, str):
+        velocity_controller = get_velocity_controller(velocity_controller, config)
+    ctrl = velocity_controller
+    options = options or ClosedLoopOptions()
+    if not isinstance(options, ClosedLoopOptions):
+        raise ModelError(f"options must be ClosedLoopOptions, got {type(options).__name__}")
+
+    plant = plant_model(config.robot)
+    nc, npc = ctrl.n_states, ctrl.n_params
+    n_core = len(STATE_NAMES) + len(ESO_STATE_NAMES) + nc
+    n_delay = 2 * options.pade_order if options.delay > 0 else 0
+    names_p = tuple(PARAMETER_NAMES) + KINEMATIC_PARAM_NAMES + ESO_PARAM_NAMES + ctrl.param_names
+    if len(set(names_p)) != len(names_p):
+        raise ModelError(f"controller {ctrl.name!r} parameter names clash with the closed loop's")
+    delay_names = tuple(f"delay_{ch}_{k + 1}" for ch in ("tau_r", "tau_l")
+                        for k in range(n_delay // 2))
+    names_x = tuple(STATE_NAMES) + ESO_STATE_NAMES + ctrl.state_names + delay_names
+    if len(set(names_x)) != len(names_x):
+        raise ModelError(f"controller {ctrl.name!r} state names clash with the closed loop's")
+
+    x = ca.SX.sym("x", n_core + n_delay)
+    t = ca.SX.sym("t")
+    p = ca.SX.sym("p", len(names_p))
+    noise = ca.SX.sym("noise", 2)
+    tau_in = ca.SX.sym("tau_applied", 2)
+    xk = x[:n_core]
+    q, vel, z, xc = xk[0:3], xk[3:5], xk[5:9], xk[9:n_core]
+    pp, kin, beta, kc = p[0:11], p[11:14], p[14:16], p[16:]
+    law, rate = _kinematic_functions()
+
+    ref = reference.function(t)
+    w = dist.profile.function(t)
+    y = vel * (1 + noise)
+    vc = law(q, ref, kin)
+    dvc = rate(q, y, ref, kin)
+    z_ctrl = z if options.use_eso else ca.SX.zeros(4)
+    tau_raw, xc_dot = ctrl.function(xc, y, vc, dvc, z_ctrl, kc)
+    lim = options.torque_limit
+    tau = tau_raw if lim is None else ca.fmin(ca.fmax(tau_raw, -lim), lim)
+    p_nominal = ca.DM(config.robot.as_vector())
+    alpha = 1.0 if config.eso.is_linear else config.eso.alpha
+    zdot = eso_rhs(z, y, control_acceleration(tau, p_nominal), beta[0], beta[1], alpha,
+                   config.eso.delta)
+
+    def core_rate(tau_applied):
+        xdot_plant = plant.f(xk[0:5], tau_applied, pp, w)
+        return ca.vertcat(xdot_plant, zdot, xc_dot)
+
+    if n_delay:
+        tau_applied, xd_dot = pade_delay(tau, x[n_core:], options.delay, options.pade_order)
+        xdot = ca.vertcat(core_rate(tau_applied), xd_dot)
+    else:
+        tau_applied = tau
+        xdot = core_rate(tau)
+
+    f_noisy = ca.Function("closed_loop_noisy", [x, t, p, noise], [xdot],
+                          ["x", "t", "p", "noise"], ["xdot"])
+    f = ca.Function("closed_loop", [x, t, p], [ca.substitute(xdot, noise, ca.SX.zeros(2))],
+                    ["x", "t", "p"], ["xdot"])
+    x_core = ca.SX.sym("x_core", n_core)
+    core_expr = ca.substitute([core_rate(tau_in), tau], [xk], [x_core])
+    core = ca.Function("closed_loop_core", [x_core, t, p, noise, tau_in], core_expr,
+                       ["x_core", "t", "p", "noise", "tau_applied"], ["xdot", "tau"])
+    xt = plant.disturbance(xk[0:5], pp, w)
+    outputs = ca.Function("closed_loop_outputs", [x, t, p, noise],
+                          [ref, vc, dvc, tau, tau_applied, z[2:4], xt, tracking_errors(q, ref)],
+                          ["x", "t", "p", "noise"], list(OUTPUT_NAMES))
+
+    p0 = np.concatenate([dist.parameter_vector(config.robot),
+                         [config.kinematic.kx, config.kinematic.ky, config.kinematic.ktheta],
+                         [config.eso.beta1, config.eso.beta2], np.asarray(ctrl.p0, dtype=float)])
+    return ClosedLoop(f=f, f_noisy=f_noisy, core=core, outputs=outputs, state_names=names_x,
+                      parameter_names=names_p, n_core=n_core, p0=p0, reference=reference,
+                      disturbance=dist, controller=ctrl, options=options, config=config)

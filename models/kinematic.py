@@ -1,0 +1,146 @@
+"""Kanayama kinematic tracking controller (DESIGN.md §5, paper Eq. 12 with the "+" sign).
+
+Tracking errors in the robot frame::
+
+    e_x =  cos θ (x_r − x) + sin θ (y_r − y)
+    e_y = −sin θ (x_r − x) + cos θ (y_r − y)
+    e_θ = wrap(θ_r − θ)                       wrap to (−π, π] via atan2(sin, cos)
+
+Velocity command::
+
+    v_c = v_r cos e_θ + k_x e_x
+    ω_c = ω_r + v_r (k_y e_y + k_θ sin e_θ)
+
+The time derivative ``V̇_c`` used as feed-forward by the dynamic controller is the exact
+symbolic derivative of this law along the motion::
+
+    V̇_c = ∂V_c/∂q · S(q) V + ∂V_c/∂ref · ṙef,
+    ṙef = (v_r cos θ_r, v_r sin θ_r, ω_r, v̇_r, ω̇_r)
+
+with the velocities ``V`` as measured.  What is neglected: the reference pose derivative
+is taken from the reference's own ``(v_r, ω_r, θ_r)`` (exact for kinematically consistent
+references such as lines, circles and the planner's trajectories; for a table that is not
+consistent the pose-rate mismatch is ignored), ``v̇_r, ω̇_r`` are the reference's own
+entries (no higher derivatives of the reference are needed or used), and the angle wrap is
+differentiated as the identity (it is, except at the measure-zero cut).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from dmeda_ctrl.config import KinematicGains
+
+__all__ = [
+    "KinematicModel",
+    "kinematic_model",
+    "kinematic_law",
+    "kinematic_rate",
+    "tracking_errors",
+    "wrap_angle",
+    "reference_rate",
+]
+
+
+def wrap_angle(a):
+    """Wrap an angle (CasADi expression or float/array) to (−π, π] via ``atan2(sin, cos)``."""
+    if isinstance(a, (ca.SX, ca.MX, ca.DM)):
+        return ca.atan2(ca.sin(a), ca.cos(a))
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+def tracking_errors(q, ref):
+    """Robot-frame tracking errors ``(e_x, e_y, e_θ)`` as a CasADi expression (3,).
+
+    Parameters
+    ----------
+    q : casadi expression (3,)
+        Pose ``(x, y, θ)``.
+    ref : casadi expression (7,)
+        Reference vector ``(x_r, y_r, θ_r, v_r, ω_r, v̇_r, ω̇_r)``.
+    """
+    c, s = ca.cos(q[2]), ca.sin(q[2])
+    dx, dy = ref[0] - q[0], ref[1] - q[1]
+    return ca.vertcat(c * dx + s * dy, -s * dx + c * dy, wrap_angle(ref[2] - q[2]))
+
+
+def kinematic_law(q, ref, kx, ky, ktheta):
+    """Kanayama command ``V_c = (v_c, ω_c)`` as a CasADi expression (2,).
+
+    The gains may be numbers or symbols (closed-loop parameters).
+    """
+    e = tracking_errors(q, ref)
+    vr, wr = ref[3], ref[4]
+    vc = vr * ca.cos(e[2]) + kx * e[0]
+    wc = wr + vr * (ky * e[1] + ktheta * ca.sin(e[2]))
+    return ca.vertcat(vc, wc)
+
+
+def reference_rate(ref):
+    """``ṙef`` (7,) of a kinematically consistent reference (see module notes)."""
+    th, vr, wr = ref[2], ref[3], ref[4]
+    zero = ca.DM.zeros(1) if isinstance(ref, ca.DM) else 0.0 * ref[5]
+    return ca.vertcat(vr * ca.cos(th), vr * ca.sin(th), wr, ref[5], ref[6], zero, zero)
+
+
+def kinematic_rate(q, velocity, ref, kx, ky, ktheta):
+    """Exact time derivative ``V̇_c`` (2,) of :func:`kinematic_law` along the motion.
+
+    Parameters
+    ----------
+    q : casadi symbol (3,)
+        Pose; must be a purely symbolic vector (the Jacobian is taken with respect to it).
+    velocity : casadi expression (2,)
+        Measured ``(v, ω)`` giving ``q̇ = S(q) V``.
+    ref : casadi symbol (7,)
+        Reference vector (purely symbolic, see *q*).
+    kx, ky, ktheta : float or casadi scalar
+        Gains.
+    """
+    vc = kinematic_law(q, ref, kx, ky, ktheta)
+    qdot = ca.vertcat(velocity[0] * ca.cos(q[2]), velocity[0] * ca.sin(q[2]), velocity[1])
+    return ca.jtimes(vc, q, qdot) + ca.jtimes(vc, ref, reference_rate(ref))
+
+
+@dataclass(frozen=True)
+class KinematicModel:
+    """The kinematic controller as frozen named CasADi Functions.
+
+    Attributes
+    ----------
+    f : casadi.Function
+        ``kinematic(q[3], ref[7]) -> vc[2]``.
+    rate : casadi.Function
+        ``kinematic_rate(q[3], V[2], ref[7]) -> dvc[2]`` (exact ``V̇_c``).
+    errors : casadi.Function
+        ``tracking_errors(q[3], ref[7]) -> e[3]`` (``e_x, e_y, e_θ``).
+    gains : KinematicGains
+    """
+
+    f: ca.Function
+    rate: ca.Function
+    errors: ca.Function
+    gains: KinematicGains
+
+    def command(self, q, ref) -> np.ndarray:
+        """Numeric ``V_c`` (2,)."""
+        return np.asarray(self.f(q, ref), dtype=float).ravel()
+
+
+def kinematic_model(gains: KinematicGains | None = None) -> KinematicModel:
+    """Build the Kanayama controller with the gains baked in (default: the paper's)."""
+    gains = gains or KinematicGains()
+    if not isinstance(gains, KinematicGains):
+        raise TypeError(f"gains must be KinematicGains, got {type(gains).__name__}")
+    q = ca.SX.sym("q", 3)
+    ref = ca.SX.sym("ref", 7)
+    vel = ca.SX.sym("V", 2)
+    k = (gains.kx, gains.ky, gains.ktheta)
+    f = ca.Function("kinematic", [q, ref], [kinematic_law(q, ref, *k)], ["q", "ref"], ["vc"])
+    rate = ca.Function("kinematic_rate", [q, vel, ref], [kinematic_rate(q, vel, ref, *k)],
+                       ["q", "V", "ref"], ["dvc"])
+    err = ca.Function("tracking_errors", [q, ref], [tracking_errors(q, ref)], ["q", "ref"], ["e"])
+    return KinematicModel(f=f, rate=rate, errors=err, gains=gains)
