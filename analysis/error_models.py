@@ -1,0 +1,237 @@
+"""Tracking-error models: the closed loop written in robot-frame error coordinates.
+
+In world coordinates the tracking loop is time-varying (the reference moves).  In the
+robot-frame errors e = (e_x, e_y, e_θ) of DESIGN.md §5 it is time-invariant whenever the
+reference velocities are constant (v_r constant; ω_r = 0 for a straight line, ω_r ≠ 0
+for a circle — then the error frame rotates with the robot): the unicycle error
+dynamics are::
+
+    ė_x = ω e_y − v + v_r cos e_θ,   ė_y = −ω e_x + v_r sin e_θ,   ė_θ = ω_r − ω
+
+Here they are not typed in: they are built from the toolbox's own CasADi Functions (the
+Kanayama law ``kinematic(q, ref)``, its exact rate, the ``tracking_errors`` map, the
+DME-DA velocity controller, the ESO and the plant) by expressing the pose through the
+errors, q = q_r − R(θ)·(e_x, e_y), θ = θ_r − e_θ, and differentiating the error map
+along the motion with ``casadi.jtimes``.  Linearising at e = 0 gives
+
+* :func:`kinematic_error_model` — kinematic loop only (V = V_c + δV, inputs δV):
+  for a line, poles −k_x and the roots of s² + v_r k_θ s + v_r² k_y;
+* :func:`tracking_error_model` — the full loop with velocity dynamics and ESO
+  (9 states: errors, (v, ω), ESO state), inputs the exogenous disturbances ``w``.
+
+On a circle the plant's world-frame disturbance ε_d rotates in the robot frame, so the
+full loop is periodic (use ``heading`` to freeze it at one point of the circle); the
+kinematic model stays exactly time-invariant.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from dmeda_ctrl.config import Config, ESOGains, KinematicGains, default_config
+from dmeda_ctrl.errors import AnalysisError
+
+from .linearise import LinearisationResult, linearise
+
+__all__ = [
+    "ERROR_STATE_NAMES",
+    "TRACKING_STATE_NAMES",
+    "ErrorLoop",
+    "kinematic_error_function",
+    "kinematic_error_model",
+    "straight_line_kinematic_poles",
+    "tracking_error_loop",
+    "tracking_error_model",
+]
+
+ERROR_STATE_NAMES = ("e_x", "e_y", "e_theta")
+TRACKING_STATE_NAMES = ERROR_STATE_NAMES + ("v", "omega", "z1_v", "z1_omega", "z2_v", "z2_omega")
+
+
+def _finite(name: str, value: float) -> float:
+    try:
+        val = float(value)
+    except (TypeError, ValueError):
+        raise AnalysisError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(val):
+        raise AnalysisError(f"{name} must be finite, got {value!r}")
+    return val
+
+
+def _reference(v_ref: float, omega_ref: float, heading: float) -> ca.DM:
+    return ca.DM([0.0, 0.0, heading, v_ref, omega_ref, 0.0, 0.0])
+
+
+def _pose_from_errors(e, ref):
+    """Pose q whose robot-frame errors w.r.t. *ref* are *e* (inverse of tracking_errors)."""
+    theta = ref[2] - e[2]
+    c, s = ca.cos(theta), ca.sin(theta)
+    dx = c * e[0] - s * e[1]
+    dy = s * e[0] + c * e[1]
+    return ca.vertcat(ref[0] - dx, ref[1] - dy, theta)
+
+
+def _error_rate_function(errors: ca.Function) -> ca.Function:
+    """ė = ∂E/∂q q̇ + ∂E/∂ref ṙef for the error map E = errors(q, ref)."""
+    from dmeda_ctrl.models.kinematic import reference_rate
+
+    q = ca.SX.sym("q", 3)
+    ref = ca.SX.sym("ref", 7)
+    qdot = ca.SX.sym("qdot", 3)
+    e = errors(q, ref)
+    edot = ca.jtimes(e, q, qdot) + ca.jtimes(e, ref, reference_rate(ref))
+    return ca.Function("error_rate", [q, ref, qdot], [edot], ["q", "ref", "qdot"], ["edot"])
+
+
+def kinematic_error_function(gains: KinematicGains | None = None, v_ref: float = 0.5,
+                             omega_ref: float = 0.0, heading: float = 0.0) -> ca.Function:
+    """Nonlinear kinematic-loop error dynamics ``kinematic_error(e[3], dV[2]) -> edot[3]``.
+
+    The robot moves with V = V_c(q, ref) + dV, V_c the Kanayama law of
+    :func:`dmeda_ctrl.models.kinematic.kinematic_model`.
+    """
+    from dmeda_ctrl.models.kinematic import kinematic_model
+
+    kin = kinematic_model(gains or KinematicGains())
+    ref = _reference(_finite("v_ref", v_ref), _finite("omega_ref", omega_ref), _finite("heading", heading))
+    e = ca.SX.sym("e", 3)
+    dv = ca.SX.sym("dV", 2)
+    q = _pose_from_errors(e, ref)
+    vel = kin.f(q, ref) + dv
+    qdot = ca.vertcat(vel[0] * ca.cos(q[2]), vel[0] * ca.sin(q[2]), vel[1])
+    edot = _error_rate_function(kin.errors)(q, ref, qdot)
+    return ca.Function("kinematic_error", [e, dv], [edot], ["e", "dV"], ["edot"])
+
+
+def kinematic_error_model(gains: KinematicGains | None = None, v_ref: float = 0.5,
+                          omega_ref: float = 0.0, heading: float = 0.0) -> LinearisationResult:
+    """LTI kinematic-loop error model at e = 0 (inputs: velocity-tracking errors dV).
+
+    Parameters
+    ----------
+    gains : KinematicGains, optional
+        Kanayama gains (default: the paper's k_x = 2.8, k_y = 50, k_θ = 6.5).
+    v_ref, omega_ref : float
+        Constant reference velocities (ω_r = 0: straight line; ≠ 0: circle of radius v_r/ω_r).
+    heading : float
+        Reference heading θ_r (the model does not depend on it; kept for checks).
+    """
+    f = kinematic_error_function(gains, v_ref, omega_ref, heading)
+    return linearise(f, {"e": np.zeros(3), "dV": np.zeros(2)}, states="e", inputs=("dV",),
+                     state_names=ERROR_STATE_NAMES, input_names=("dv", "domega"))
+
+
+def straight_line_kinematic_poles(gains: KinematicGains, v_ref: float) -> np.ndarray:
+    """Closed form: −k_x and the roots of s² + v_r k_θ s + v_r² k_y (sorted by real part)."""
+    v = _finite("v_ref", v_ref)
+    poles = np.concatenate(([-gains.kx + 0j], np.roots([1.0, v * gains.ktheta, v * v * gains.ky])))
+    return poles[np.lexsort((poles.imag, poles.real))]
+
+
+@dataclass(frozen=True)
+class ErrorLoop:
+    """The full tracking loop in error coordinates as a named CasADi Function.
+
+    Attributes
+    ----------
+    f : casadi.Function
+        ``tracking_error(x[9], w[5]) -> xdot[9]``, x = :data:`TRACKING_STATE_NAMES`.
+    x0 : numpy.ndarray
+        Steady state on the reference: e = 0, V = (v_r, ω_r), z = (V, x_t).
+    config : Config
+        Configuration used (robot parameters are also the controller's nominal ones).
+    v_ref, omega_ref, heading : float
+        Reference velocities and the heading at which the loop is frozen.
+    """
+
+    f: ca.Function
+    x0: np.ndarray
+    config: Config
+    v_ref: float
+    omega_ref: float
+    heading: float
+    state_names: tuple[str, ...] = TRACKING_STATE_NAMES
+
+
+def tracking_error_loop(config: Config | None = None, v_ref: float = 0.5, omega_ref: float = 0.0,
+                        heading: float = 0.0, eso: ESOGains | None = None,
+                        controller: str = "dme-da") -> ErrorLoop:
+    """Assemble plant + Kanayama law + velocity controller + ESO in error coordinates.
+
+    The ESO is fed the nominal control acceleration M̄⁻¹B̄τ of the commanded torque and
+    the measured velocities; the velocity controller gets V̇_c from the exact kinematic
+    rate (as in the closed loop of :mod:`dmeda_ctrl.models.closed_loop`). Actuator
+    delay, saturation and measurement noise are off (they are not smooth/LTI).
+    """
+    from dmeda_ctrl.models.eso import eso_model
+    from dmeda_ctrl.models.kinematic import kinematic_model
+    from dmeda_ctrl.models.plant import plant_model
+    from dmeda_ctrl.models.velocity import get_velocity_controller
+
+    config = config or default_config()
+    gains = eso or config.eso
+    v_ref, omega_ref = _finite("v_ref", v_ref), _finite("omega_ref", omega_ref)
+    heading = _finite("heading", heading)
+    kin = kinematic_model(config.kinematic)
+    ctrl = get_velocity_controller(controller, config)
+    if ctrl.n_states:
+        raise AnalysisError(f"controller {controller!r} has internal states; the error model "
+                            "supports static velocity controllers (dme-da)")
+    obs = eso_model(gains)
+    plant = plant_model(config.robot)
+    p = ca.DM(plant.p0)
+    ref = _reference(v_ref, omega_ref, heading)
+
+    x = ca.SX.sym("x", 9)
+    w = ca.SX.sym("w", 5)
+    e, vel, z = x[0:3], x[3:5], x[5:9]
+    q = _pose_from_errors(e, ref)
+    vc = kin.f(q, ref)
+    dvc = kin.rate(q, vel, ref)
+    tau = ctrl.function(ca.SX(0, 1), vel, vc, dvc, z, ca.DM(ctrl.p0))[0]
+    acc_nominal = plant.control_acc(tau, p)
+    xdot_plant = plant.f(ca.vertcat(q, vel), tau, p, w)
+    qdot = xdot_plant[0:3]
+    edot = _error_rate_function(kin.errors)(q, ref, qdot)
+    zdot = obs.f(z, vel, acc_nominal)
+    f = ca.Function("tracking_error", [x, w], [ca.vertcat(edot, xdot_plant[3:5], zdot)],
+                    ["x", "w"], ["xdot"])
+    xt = np.asarray(plant.disturbance(ca.vertcat(0.0, 0.0, heading, v_ref, omega_ref), p, ca.DM.zeros(5)),
+                    dtype=float).ravel()
+    x0 = np.array([0.0, 0.0, 0.0, v_ref, omega_ref, v_ref, omega_ref, xt[0], xt[1]])
+    return ErrorLoop(f=f, x0=x0, config=config, v_ref=v_ref, omega_ref=omega_ref, heading=heading)
+
+
+def tracking_error_model(config: Config | None = None, v_ref: float = 0.5, omega_ref: float = 0.0,
+                         heading: float = 0.0, eso: ESOGains | None = None,
+                         controller: str = "dme-da", check_equilibrium: bool = True) -> LinearisationResult:
+    """LTI model of the full tracking loop (errors, velocities, ESO) at its steady state.
+
+    Inputs are the exogenous disturbance inputs ``w`` of the plant (generalised forces
+    and added accelerations); outputs are the 9 states.
+
+    Raises
+    ------
+    AnalysisError
+        The assembled steady state is not an equilibrium (|ẋ| > 1e-8), which would mean
+        the models are inconsistent (only checked when ``check_equilibrium``).
+    """
+    from dmeda_ctrl.models.plant import DISTURBANCE_INPUT_NAMES
+
+    loop = tracking_error_loop(config, v_ref, omega_ref, heading, eso, controller)
+    lin = linearise(loop.f, {"x": loop.x0, "w": np.zeros(5)}, states="x", inputs=("w",),
+                    state_names=TRACKING_STATE_NAMES, input_names=DISTURBANCE_INPUT_NAMES)
+    if check_equilibrium and np.abs(lin.residual).max() > 1e-8:
+        raise AnalysisError(f"the steady state of the tracking loop is not an equilibrium "
+                            f"(max |xdot| = {np.abs(lin.residual).max():.3g})")
+    return lin
+
+
+def describe(model: LinearisationResult) -> dict[str, Any]:
+    """Short summary (eigenvalues) of an error model, for reports."""
+    return {"states": list(model.state_names), "eigenvalues": model.eigenvalues}

@@ -1,0 +1,507 @@
+"""Observer gain study of the second-order ESO (DESIGN.md §4, §7).
+
+Per velocity channel the linear ESO (``fal`` with α = 1) is::
+
+    e = z1 − y,   ż1 = z2 − β1 e + u,   ż2 = −β2 e
+
+Its estimation error obeys s² + β1 s + β2 = 0, and with Δ(s) = s² + β1 s + β2:
+
+* disturbance estimate   z2 / x_t = β2 / Δ(s)            (low pass, ω_n = √β2, 2ζω_n = β1)
+* measurement noise      z2 / y   = β2 s / Δ(s)          (band pass: peak β2/β1 at ω = √β2,
+  H2 norm β2 / √(2 β1), roll-off β2/ω at high frequency)
+* −3 dB bandwidth of β2/Δ: ω_b = ω_n √(1 − 2ζ² + √((1 − 2ζ²)² + 1))
+
+The ``fal`` ESO (α < 1) is studied through its linear-zone gain β2·δ^(α−1) (|e| ≤ δ)
+here, and by simulation in :mod:`dmeda_ctrl.analysis.observer_sim`.
+
+The time-domain square-wave check (DESIGN.md §8, Fig. 10) is computed exactly for the
+linear error dynamics (:func:`square_wave_error_linear`): the estimation error
+e2 = z2 − x_t jumps by −H at an edge of height H and then decays with the observer poles.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from dmeda_ctrl.config import ESOGains
+from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.options import require_positive
+
+__all__ = [
+    "SquareWaveSpec",
+    "SquareWaveError",
+    "ObserverAnalysis",
+    "ObserverSweep",
+    "Recommendation",
+    "eso_gains",
+    "eso_statespace",
+    "disturbance_transfer",
+    "noise_transfer",
+    "analytic_disturbance_bandwidth",
+    "square_wave_error_linear",
+    "analyse_observer",
+    "observer_sweep",
+    "observer_grid",
+    "parse_sweep_range",
+    "recommend_bandwidth",
+]
+
+
+@dataclass(frozen=True)
+class SquareWaveSpec:
+    """The square-wave disturbance test of DESIGN.md §8 (Fig. 10).
+
+    Attributes
+    ----------
+    amplitude : float
+        Amplitude A [m/s²] of the added acceleration on the v channel (default 10).
+    period : float
+        Period [s] (default 100).
+    duration : float
+        Length of the run [s] (default 300).
+    edge_window : float
+        Seconds after each edge excluded from the maximum (default 2).
+    symmetric : bool
+        True (default, as ``models.disturbance.square_wave``): the wave switches between
+        +A and −A (edge height 2A, the first edge at t = 0 rises from 0 to A); False:
+        between A and 0.
+    dt : float
+        Output sample time of the exact linear solution [s].
+    """
+
+    amplitude: float = 10.0
+    period: float = 100.0
+    duration: float = 300.0
+    edge_window: float = 2.0
+    symmetric: bool = True
+    dt: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("amplitude", "period", "duration", "dt"):
+            object.__setattr__(self, name, require_positive(name, getattr(self, name)))
+        if not (math.isfinite(self.edge_window) and 0 <= self.edge_window < self.period / 2):
+            raise AnalysisError(f"edge_window must be in [0, period/2), got {self.edge_window}")
+
+    def value(self, t: np.ndarray) -> np.ndarray:
+        """Disturbance x_t(t): high during the first half period, then low."""
+        phase = np.mod(np.asarray(t, dtype=float), self.period) < self.period / 2
+        low = -self.amplitude if self.symmetric else 0.0
+        return np.where(phase, self.amplitude, low)
+
+    def edges(self) -> np.ndarray:
+        """Edge times in (0, duration) (the start at t = 0 counts as an edge from 0)."""
+        half = self.period / 2
+        return np.arange(half, self.duration, half)
+
+    def outside_windows(self, t: np.ndarray) -> np.ndarray:
+        """Mask of samples farther than ``edge_window`` after every edge (and after t = 0)."""
+        t = np.asarray(t, dtype=float)
+        mask = t >= self.edge_window
+        for te in self.edges():
+            mask &= ~((t >= te) & (t < te + self.edge_window))
+        return mask
+
+
+@dataclass(frozen=True)
+class SquareWaveError:
+    """Estimation error |z2 − x_t| for the square-wave test.
+
+    Attributes
+    ----------
+    max_outside_windows : float
+        Maximum of |z2 − x_t| outside the edge windows [m/s²].
+    rms : float
+        RMS of z2 − x_t over the whole run.
+    max_error : float
+        Maximum including the edge windows (≈ the edge height: z2 cannot jump).
+    source : str
+        ``"linear (exact)"`` or the simulation it came from.
+    """
+
+    max_outside_windows: float
+    rms: float
+    max_error: float
+    source: str = "linear (exact)"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-dict form."""
+        return {"max_outside_windows": self.max_outside_windows, "rms": self.rms,
+                "max_error": self.max_error, "source": self.source}
+
+
+def eso_gains(beta1: float | None = None, beta2: float | None = None, *, bandwidth: float | None = None,
+              alpha: float = 1.0, delta: float = 0.01) -> ESOGains:
+    """Validated :class:`ESOGains` from (β1, β2) or from a bandwidth ω_o.
+
+    Raises
+    ------
+    AnalysisError
+        Neither or both of (β1, β2) and ``bandwidth`` given.
+    ConfigError
+        Negative, zero or NaN gains.
+    """
+    if bandwidth is not None:
+        if beta1 is not None or beta2 is not None:
+            raise AnalysisError("give either beta1/beta2 or bandwidth, not both")
+        return ESOGains.from_bandwidth(bandwidth, alpha=alpha, delta=delta)
+    if beta1 is None or beta2 is None:
+        raise AnalysisError("both beta1 and beta2 are needed (or a bandwidth)")
+    return ESOGains(beta1=beta1, beta2=beta2, alpha=alpha, delta=delta)
+
+
+def _effective(gains: ESOGains) -> tuple[float, float]:
+    return float(gains.beta1), float(gains.linear_zone_beta2)
+
+
+def eso_statespace(beta1: float, beta2: float):
+    """Linear ESO of one channel as ``control.StateSpace``: inputs (y, u), outputs (z1, z2)."""
+    import control
+
+    A = np.array([[-beta1, 1.0], [-beta2, 0.0]])
+    B = np.array([[beta1, 1.0], [beta2, 0.0]])
+    return control.ss(A, B, np.eye(2), np.zeros((2, 2)), states=["z1", "z2"], inputs=["y", "u"],
+                      outputs=["z1", "z2"], name="eso")
+
+
+def disturbance_transfer(beta1: float, beta2: float):
+    """z2 / x_t = β2 / (s² + β1 s + β2) as ``control.TransferFunction``."""
+    import control
+
+    return control.tf([beta2], [1.0, beta1, beta2], name="z2_over_xt")
+
+
+def noise_transfer(beta1: float, beta2: float):
+    """z2 / y = β2 s / (s² + β1 s + β2): measured velocity to disturbance estimate."""
+    import control
+
+    return control.tf([beta2, 0.0], [1.0, beta1, beta2], name="z2_over_y")
+
+
+def analytic_disturbance_bandwidth(beta1: float, beta2: float, dbdrop: float | None = -3.0) -> float:
+    """Closed-form bandwidth of β2/(s² + β1 s + β2) [rad/s].
+
+    With ω_n = √β2, ζ = β1/(2√β2) and c = 10^(−dbdrop/10) − 1::
+
+        ω_b = ω_n √(1 − 2ζ² + √((1 − 2ζ²)² + c))
+
+    ``dbdrop=None`` gives the half-power point |G| = 1/√2 (c = 1, the textbook form);
+    the default −3 dB (c = 0.9953) is what ``control.bandwidth`` computes.
+    """
+    wn = math.sqrt(beta2)
+    zeta = beta1 / (2.0 * wn)
+    c = 1.0 if dbdrop is None else 10.0 ** (-float(dbdrop) / 10.0) - 1.0
+    if not c > 0:
+        raise AnalysisError(f"dbdrop must be negative, got {dbdrop}")
+    a = 1.0 - 2.0 * zeta * zeta
+    return wn * math.sqrt(a + math.sqrt(a * a + c))
+
+
+def square_wave_error_linear(beta1: float, beta2: float,
+                             spec: SquareWaveSpec | None = None) -> SquareWaveError:
+    """Exact estimation error of the linear ESO for the square-wave disturbance.
+
+    Error states (e1 = z1 − v, e2 = z2 − x_t): ė1 = e2 − β1 e1, ė2 = −β2 e1 − ẋ_t;
+    piecewise-constant x_t makes each segment a matrix exponential; the ESO starts on
+    the initial disturbance (z2(0) = x_t(0⁻) = 0, so the rise at t = 0 is the first edge).
+    """
+    spec = spec or SquareWaveSpec()
+    A = np.array([[-beta1, 1.0], [-beta2, 0.0]])
+    edges = np.concatenate(([0.0], spec.edges(), [spec.duration]))
+    state = np.zeros(2)
+    prev = 0.0
+    ts, es = [], []
+    for k in range(len(edges) - 1):
+        t0, t1 = edges[k], edges[k + 1]
+        level = float(spec.value(np.array([t0]))[0])
+        state = state + np.array([0.0, prev - level])  # e2 jumps by −(jump height)
+        prev = level
+        tau = np.arange(0.0, t1 - t0, spec.dt)
+        phi = scipy.linalg.expm(A[None, :, :] * tau[:, None, None])
+        seg = phi @ state
+        ts.append(t0 + tau)
+        es.append(seg[:, 1])
+        state = scipy.linalg.expm(A * (t1 - t0)) @ state
+    t = np.concatenate(ts)
+    e = np.concatenate(es)
+    mask = spec.outside_windows(t)
+    return SquareWaveError(max_outside_windows=float(np.abs(e[mask]).max()),
+                           rms=float(np.sqrt(np.mean(e * e))), max_error=float(np.abs(e).max()))
+
+
+@dataclass(frozen=True)
+class ObserverAnalysis:
+    """Linear analysis of one ESO gain choice (one channel; both channels are identical).
+
+    Attributes
+    ----------
+    gains : ESOGains
+        The gains analysed.
+    beta1, beta2 : float
+        Gains of the linear model (β2 is the linear-zone β2·δ^(α−1) for the fal ESO).
+    poles : numpy.ndarray
+        Roots of s² + β1 s + β2 (sorted, slowest last).
+    stable : bool
+        Continuous-time verdict (all poles in the open left half plane); with a
+        ``sample_time`` also the forward-Euler discrete observer's verdict.
+    natural_frequency, damping : float
+        ω_n = √β2 [rad/s], ζ = β1/(2√β2).
+    disturbance_bandwidth_rad_s : float
+        −3 dB frequency of z2/x_t from ``control.bandwidth``.
+    disturbance_bandwidth_analytic_rad_s : float
+        The closed form (cross-check).
+    slowest_time_constant_s : float
+        −1/Re(slowest pole): how long the estimate lags a disturbance change.
+    settling_time_2pct_s : float
+        2 % settling time of the z2 step response (``control.step_info``).
+    noise_gain_peak : float
+        ‖β2 s/Δ‖∞ = β2/β1 [1/s]: worst-case amplification of measured-velocity noise into z2.
+    noise_gain_peak_frequency_rad_s : float
+        Frequency of that peak (√β2).
+    noise_gain_h2 : float
+        ‖β2 s/Δ‖₂ = β2/√(2β1): RMS of z2 per unit-intensity white velocity noise.
+    square_wave : SquareWaveError
+        Exact linear square-wave estimation error (DESIGN.md §8).
+    sample_time : float or None
+        Sample time of the discrete check (forward Euler), if requested.
+    discrete_pole_radius : float or None
+        Largest |z| of I + T·A_eso (< 1 is stable).
+    """
+
+    gains: ESOGains
+    beta1: float
+    beta2: float
+    poles: np.ndarray
+    stable: bool
+    natural_frequency: float
+    damping: float
+    disturbance_bandwidth_rad_s: float
+    disturbance_bandwidth_analytic_rad_s: float
+    slowest_time_constant_s: float
+    settling_time_2pct_s: float
+    noise_gain_peak: float
+    noise_gain_peak_frequency_rad_s: float
+    noise_gain_h2: float
+    square_wave: SquareWaveError
+    sample_time: float | None = None
+    discrete_pole_radius: float | None = None
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form used by ``dmeda analyse observer``."""
+        return {
+            "beta1": self.gains.beta1, "beta2": self.gains.beta2, "alpha": self.gains.alpha,
+            "delta": self.gains.delta, "linear_zone_beta2": self.beta2,
+            "poles": [[float(p.real), float(p.imag)] for p in self.poles],
+            "stable": self.stable, "natural_frequency_rad_s": self.natural_frequency,
+            "damping": self.damping,
+            "disturbance_bandwidth_rad_s": self.disturbance_bandwidth_rad_s,
+            "disturbance_bandwidth_analytic_rad_s": self.disturbance_bandwidth_analytic_rad_s,
+            "slowest_time_constant_s": self.slowest_time_constant_s,
+            "settling_time_2pct_s": self.settling_time_2pct_s,
+            "noise_gain_peak": self.noise_gain_peak,
+            "noise_gain_peak_frequency_rad_s": self.noise_gain_peak_frequency_rad_s,
+            "noise_gain_h2": self.noise_gain_h2,
+            "square_wave_error_max_linear": self.square_wave.max_outside_windows,
+            "square_wave_error_rms_linear": self.square_wave.rms,
+            "sample_time": self.sample_time, "discrete_pole_radius": self.discrete_pole_radius,
+            "notes": list(self.notes),
+        }
+
+
+def analyse_observer(gains: ESOGains, sample_time: float | None = None,
+                     square_wave: SquareWaveSpec | None = None) -> ObserverAnalysis:
+    """Analyse one ESO gain choice.
+
+    Parameters
+    ----------
+    gains : ESOGains
+        Observer gains (validated: positive and finite).
+    sample_time : float, optional
+        Also check the forward-Euler discretisation ``z⁺ = z + T ż`` (unstable if T is
+        too large for the fast pole: |1 + T λ| ≥ 1).
+    square_wave : SquareWaveSpec, optional
+        Square-wave test (default: DESIGN.md §8).
+
+    Returns
+    -------
+    ObserverAnalysis
+    """
+    import control
+
+    if not isinstance(gains, ESOGains):
+        raise AnalysisError(f"gains must be ESOGains, got {type(gains).__name__}")
+    b1, b2 = _effective(gains)
+    poles = np.roots([1.0, b1, b2]).astype(complex)
+    poles = poles[np.argsort(-np.abs(poles.real))]
+    stable = bool(np.all(poles.real < 0))
+    notes = []
+    if not gains.is_linear:
+        notes.append(f"fal ESO (alpha={gains.alpha}, delta={gains.delta}): linear-zone beta2 = "
+                     f"{b2:.6g}; for |e| > delta the effective gain falls as beta2*|e|^(alpha-1)")
+    gd = disturbance_transfer(b1, b2)
+    bw = float(control.bandwidth(gd))
+    info = control.step_info(gd, SettlingTimeThreshold=0.02)
+    radius = None
+    if sample_time is not None:
+        ts = require_positive("sample_time", sample_time)
+        ad = np.eye(2) + ts * np.array([[-b1, 1.0], [-b2, 0.0]])
+        radius = float(np.abs(np.linalg.eigvals(ad)).max())
+        if radius >= 1.0:
+            stable = False
+            notes.append(f"forward-Euler ESO with T={ts:g} s is unstable (|z|max={radius:.4g})")
+    slow = float(np.max(poles.real))
+    return ObserverAnalysis(
+        gains=gains, beta1=b1, beta2=b2, poles=poles, stable=stable,
+        natural_frequency=math.sqrt(b2), damping=b1 / (2.0 * math.sqrt(b2)),
+        disturbance_bandwidth_rad_s=bw,
+        disturbance_bandwidth_analytic_rad_s=analytic_disturbance_bandwidth(b1, b2),
+        slowest_time_constant_s=-1.0 / slow,
+        settling_time_2pct_s=float(info["SettlingTime"]),
+        noise_gain_peak=b2 / b1, noise_gain_peak_frequency_rad_s=math.sqrt(b2),
+        noise_gain_h2=b2 / math.sqrt(2.0 * b1),
+        square_wave=square_wave_error_linear(b1, b2, square_wave),
+        sample_time=sample_time, discrete_pole_radius=radius, notes=tuple(notes))
+
+
+@dataclass(frozen=True)
+class ObserverSweep:
+    """Metrics of a family of gain choices (columns of equal length)."""
+
+    analyses: tuple[ObserverAnalysis, ...]
+    parameter: str
+    values: np.ndarray
+
+    def column(self, key: str) -> np.ndarray:
+        """One metric (a key of :meth:`ObserverAnalysis.to_dict`) over the sweep."""
+        return np.array([a.to_dict()[key] for a in self.analyses], dtype=float)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Column-wise plain dict."""
+        keys = ("beta1", "beta2", "disturbance_bandwidth_rad_s", "slowest_time_constant_s",
+                "noise_gain_peak", "noise_gain_h2", "square_wave_error_max_linear")
+        out: dict[str, Any] = {"parameter": self.parameter, "values": self.values}
+        out.update({k: self.column(k) for k in keys})
+        out["stable"] = [a.stable for a in self.analyses]
+        return out
+
+
+def _check_values(values: Sequence[float], name: str) -> np.ndarray:
+    arr = np.asarray(values, dtype=float).ravel()
+    if arr.size == 0:
+        raise AnalysisError(f"empty sweep of {name}")
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise AnalysisError(f"sweep values of {name} must be finite and > 0")
+    return arr
+
+
+def observer_sweep(bandwidths: Sequence[float], alpha: float = 1.0, delta: float = 0.01,
+                   square_wave: SquareWaveSpec | None = None,
+                   sample_time: float | None = None) -> ObserverSweep:
+    """Analyse β1 = 2ω_o, β2 = ω_o² for each bandwidth ω_o."""
+    arr = _check_values(bandwidths, "bandwidth")
+    res = tuple(analyse_observer(ESOGains.from_bandwidth(float(w), alpha=alpha, delta=delta),
+                                 sample_time=sample_time, square_wave=square_wave) for w in arr)
+    return ObserverSweep(analyses=res, parameter="bandwidth", values=arr)
+
+
+def observer_grid(beta1_values: Sequence[float], beta2_values: Sequence[float],
+                  square_wave: SquareWaveSpec | None = None) -> dict[str, np.ndarray]:
+    """Metrics on a (β1, β2) grid: arrays of shape (len(beta1), len(beta2))."""
+    b1s = _check_values(beta1_values, "beta1")
+    b2s = _check_values(beta2_values, "beta2")
+    keys = ("disturbance_bandwidth_rad_s", "slowest_time_constant_s", "noise_gain_peak",
+            "noise_gain_h2", "square_wave_error_max_linear")
+    out = {k: np.zeros((b1s.size, b2s.size)) for k in keys}
+    for i, b1 in enumerate(b1s):
+        for j, b2 in enumerate(b2s):
+            d = analyse_observer(ESOGains(beta1=float(b1), beta2=float(b2)), square_wave=square_wave).to_dict()
+            for k in keys:
+                out[k][i, j] = d[k]
+    out["beta1"] = b1s
+    out["beta2"] = b2s
+    return out
+
+
+def parse_sweep_range(text: str) -> np.ndarray:
+    """Parse ``"LO:HI:N"`` into N log-spaced values from LO to HI (inclusive).
+
+    Raises
+    ------
+    AnalysisError
+        Malformed text, LO/HI not positive finite, LO > HI, or N < 1 (empty range).
+    """
+    parts = str(text).split(":")
+    if len(parts) != 3:
+        raise AnalysisError(f"sweep range must be LO:HI:N, got {text!r}")
+    try:
+        lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+    except ValueError:
+        raise AnalysisError(f"sweep range must be LO:HI:N with numbers, got {text!r}") from None
+    if n < 1:
+        raise AnalysisError(f"empty sweep range {text!r}: N must be >= 1")
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo <= 0 or hi <= 0:
+        raise AnalysisError(f"sweep range {text!r}: LO and HI must be finite and > 0")
+    if lo > hi:
+        raise AnalysisError(f"empty sweep range {text!r}: LO > HI")
+    if n == 1 or lo == hi:
+        return np.full(n, lo)
+    return np.geomspace(lo, hi, n)
+
+
+@dataclass(frozen=True)
+class Recommendation:
+    """A recommended ESO bandwidth and the reasoning behind it."""
+
+    bandwidth: float
+    gains: ESOGains
+    criteria: dict[str, float]
+    reasons: tuple[str, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-dict form."""
+        return {"bandwidth_rad_s": self.bandwidth, "beta1": self.gains.beta1, "beta2": self.gains.beta2,
+                "criteria": self.criteria, "reasons": list(self.reasons)}
+
+
+def recommend_bandwidth(tracking_bandwidth: float, velocity_gain: float,
+                        square_wave: SquareWaveSpec | None = None, separation: float = 5.0,
+                        error_fraction: float = 0.01,
+                        candidates: Sequence[float] = (1, 2, 5, 10, 15, 20, 30, 50, 100)) -> Recommendation:
+    """Smallest candidate ω_o meeting the three design rules of the observer study.
+
+    Rules: (1) the linear square-wave error outside the edge windows is at most
+    ``error_fraction`` of the edge height; (2) ω_o ≥ ``separation`` × the fastest
+    closed-loop tracking natural frequency (the ESO must follow disturbance changes
+    caused by the robot's own motion); (3) the z2 noise peak β2/β1 = ω_o/2 stays below
+    10 % of the velocity gain K_f (the controller's own direct noise path).
+    The smallest admissible ω_o is chosen because noise in z2 grows as ω_o^1.5 (H2).
+    """
+    spec = square_wave or SquareWaveSpec()
+    tb = require_positive("tracking_bandwidth", tracking_bandwidth)
+    kf = require_positive("velocity_gain", velocity_gain)
+    jump = spec.amplitude * (2.0 if spec.symmetric else 1.0)
+    for w in sorted(_check_values(candidates, "candidates")):
+        a = analyse_observer(ESOGains.from_bandwidth(float(w)), square_wave=spec)
+        ok1 = a.square_wave.max_outside_windows <= error_fraction * jump
+        ok2 = w >= separation * tb
+        ok3 = a.noise_gain_peak <= 0.1 * kf
+        if ok1 and ok2 and ok3:
+            reasons = (
+                f"square-wave error outside the {spec.edge_window:g} s windows "
+                f"{a.square_wave.max_outside_windows:.3g} m/s^2 <= {error_fraction:.0%} of the "
+                f"{jump:g} m/s^2 edge",
+                f"omega_o = {w:g} rad/s >= {separation:g} x tracking bandwidth {tb:.3g} rad/s",
+                f"z2 noise peak beta2/beta1 = {a.noise_gain_peak:.3g} 1/s <= 10% of K_f = {kf:g}",
+                "smallest admissible candidate: z2 noise (H2 ~ omega_o^1.5/2) grows with omega_o",
+            )
+            return Recommendation(bandwidth=float(w), gains=a.gains, reasons=reasons,
+                                  criteria={"tracking_bandwidth_rad_s": tb, "velocity_gain": kf,
+                                            "separation": separation, "error_fraction": error_fraction})
+    raise AnalysisError("no candidate bandwidth meets the observer design rules; relax them "
+                        "(separation, error_fraction) or lower the velocity gain demands")
