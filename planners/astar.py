@@ -19,7 +19,7 @@ from numba import njit
 
 from .grid import GridMap
 
-__all__ = ["astar_search", "cost_to_go", "octile_field", "SearchResult"]
+__all__ = ["astar_search", "cost_to_go", "octile_field", "SearchResult", "AStarOptions", "AStarPlanner"]
 
 SQ2M1 = math.sqrt(2.0) - 1.0
 SQ3MSQ2 = math.sqrt(3.0) - math.sqrt(2.0)
@@ -207,3 +207,35 @@ def octile_field(grid: GridMap, goal: int) -> np.ndarray:
     if grid.ndim == 2:
         return d[:, 0] + SQ2M1 * d[:, 1]
     return d[:, 0] + SQ2M1 * d[:, 1] + SQ3MSQ2 * d[:, 2]
+
+
+# --------------------------------------------------------------------------- planner interface
+from dataclasses import dataclass  # noqa: E402
+
+from .base import Planner, PlanningProblem, RawPlan, Termination  # noqa: E402
+
+
+@dataclass(frozen=True)
+class AStarOptions:
+    """Options of :class:`AStarPlanner` (``heuristic`` is fixed to the octile distance)."""
+
+    heuristic: str = "octile"
+
+    def __post_init__(self) -> None:
+        if self.heuristic not in ("octile", "none"):
+            from dmeda_ctrl.errors import ConfigError
+
+            raise ConfigError(f"A* heuristic must be 'octile' or 'none' (Dijkstra), got {self.heuristic!r}")
+
+
+class AStarPlanner(Planner):
+    """A* with the octile heuristic: the optimum every other planner is compared with."""
+
+    name = "astar"
+    Options = AStarOptions
+    default_termination = Termination(max_iterations=1, stagnation=None)
+
+    def _solve(self, problem: PlanningProblem, rng, pheromone) -> RawPlan:
+        res = astar_search(problem.grid, problem.start_index, problem.goal_index,
+                           heuristic=self.options.heuristic == "octile")
+        return RawPlan(res.path, iterations=1, history=[res.length], info={"expanded": res.expanded})

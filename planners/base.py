@@ -1,0 +1,318 @@
+"""One interface for every discrete planner (problem / algorithm / termination, pymoo style).
+
+* :class:`PlanningProblem` — a map with a validated start and goal;
+* :class:`Planner` — an algorithm with frozen options; ``solve(problem, seed)`` returns a
+  :class:`PlanResult` (an unreachable goal gives ``found=False``, never an exception);
+* :class:`Termination` — max iterations, stagnation (iterations without improvement), time;
+* :data:`PLANNERS` and :func:`planner` — the registry the CLI and the benchmarks use.
+
+Every planner reports the *raw grid length* of its cell path (comparable with A*) and the
+Euclidean length of the line-of-sight shortcut of that path (``smoothed_length``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dmeda_ctrl.errors import ConfigError, MapError
+from dmeda_ctrl.options import check_unknown, from_mapping, require_nonnegative
+
+from .grid import GridMap
+
+__all__ = ["PlanningProblem", "PlanResult", "Termination", "Planner", "RawPlan",
+           "PLANNERS", "planner", "planner_class", "HEURISTICS", "make_rng"]
+
+#: η choices of the ant planners (DESIGN.md §6, §10).
+HEURISTICS = ("local", "goal", "field")
+
+#: Algorithm name -> "module:Class" (resolved lazily so importing the base stays cheap).
+PLANNERS: dict[str, str] = {
+    "astar": "dmeda_ctrl.planners.astar:AStarPlanner",
+    "mmas": "dmeda_ctrl.planners.mmas:MMASPlanner",
+    "de-mmaco": "dmeda_ctrl.planners.demmaco:DEMMACOPlanner",
+    "iaco": "dmeda_ctrl.planners.iaco:IACOPlanner",
+    "pso-rrt": "dmeda_ctrl.planners.psorrt:PSORRTPlanner",
+}
+
+
+def make_rng(seed: int | np.random.Generator | None) -> np.random.Generator:
+    """The one generator of a run: a Generator passes through, an int seeds a new one."""
+    if isinstance(seed, np.random.Generator):
+        return seed
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+        raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
+    return np.random.default_rng(seed)
+
+
+@dataclass(frozen=True, eq=False)
+class PlanningProblem:
+    """A start/goal query on a grid; start and goal are validated (:class:`MapError`).
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+    start, goal : sequence of int
+        Cells in coordinates (x, y[, z]).
+    """
+
+    grid: GridMap
+    start: tuple[int, ...]
+    goal: tuple[int, ...]
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.grid, GridMap):
+            raise MapError(f"grid must be a GridMap, got {type(self.grid).__name__}")
+        object.__setattr__(self, "start", self.grid.validate_cell(self.start, "start"))
+        object.__setattr__(self, "goal", self.grid.validate_cell(self.goal, "goal"))
+
+    @property
+    def start_index(self) -> int:
+        """Linear index of the start."""
+        return self.grid.index(self.start)
+
+    @property
+    def goal_index(self) -> int:
+        """Linear index of the goal."""
+        return self.grid.index(self.goal)
+
+
+@dataclass(frozen=True)
+class Termination:
+    """When an iterative planner stops (whichever comes first).
+
+    Attributes
+    ----------
+    max_iterations : int
+        Iterations (colony iterations, DE generations, PSO iterations).
+    stagnation : int or None
+        Stop after this many iterations without improving the best length.
+    time_limit : float or None
+        Wall-clock limit in seconds (checked between iterations).
+    """
+
+    max_iterations: int = 100
+    stagnation: int | None = 20
+    time_limit: float | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.max_iterations, bool) or int(self.max_iterations) != self.max_iterations \
+                or self.max_iterations < 1:
+            raise ConfigError(f"max_iterations must be an integer >= 1, got {self.max_iterations!r}")
+        if self.stagnation is not None and (int(self.stagnation) != self.stagnation or self.stagnation < 1):
+            raise ConfigError(f"stagnation must be an integer >= 1 or None, got {self.stagnation!r}")
+        if self.time_limit is not None:
+            require_nonnegative("time_limit", self.time_limit)
+
+    def done(self, iteration: int, since_improvement: int, elapsed: float) -> bool:
+        """Whether to stop after *iteration* (1-based) iterations."""
+        if iteration >= self.max_iterations:
+            return True
+        if self.stagnation is not None and since_improvement >= self.stagnation:
+            return True
+        return self.time_limit is not None and elapsed >= self.time_limit
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """Outcome of a planner.
+
+    Attributes
+    ----------
+    found : bool
+        Whether a path was found (False for an unreachable goal).
+    path : list of tuple
+        Cells from start to goal (empty when not found).
+    length : float
+        Raw grid length: sum of the Euclidean step lengths of ``path`` (``inf`` if not found).
+    smoothed_path : list of tuple
+        Line-of-sight shortcut waypoints of ``path``.
+    smoothed_length : float
+        Euclidean length of ``smoothed_path``.
+    time_ms : float
+        Wall-clock planning time including set-up and post-processing.
+    algorithm, heuristic : str
+        Planner name and the heuristic it used.
+    iterations : int
+        Iterations run.
+    history : list of float
+        Best raw length after each iteration (``inf`` before the first success).
+    seed : int or None
+        Seed given to :meth:`Planner.solve`.
+    pheromone : numpy.ndarray or None
+        Final pheromone (colony planners; used for warm starts). Not in :meth:`to_dict`.
+    info : dict
+        Algorithm-specific numbers (e.g. expansions, tuned parameters).
+    """
+
+    found: bool
+    path: list
+    length: float
+    smoothed_path: list
+    smoothed_length: float
+    time_ms: float
+    algorithm: str
+    heuristic: str
+    iterations: int = 0
+    history: list = field(default_factory=list)
+    seed: int | None = None
+    pheromone: np.ndarray | None = field(default=None, repr=False, compare=False)
+    info: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (``length``/``smoothed_length`` are ``None`` when not found)."""
+        out = asdict(self)
+        out.pop("pheromone")
+        out["path"] = [list(c) for c in self.path]
+        out["smoothed_path"] = [list(c) for c in self.smoothed_path]
+        for key in ("length", "smoothed_length"):
+            if not math.isfinite(out[key]):
+                out[key] = None
+        out["history"] = [h if math.isfinite(h) else None for h in self.history]
+        return out
+
+
+@dataclass
+class RawPlan:
+    """What an algorithm hands back to :meth:`Planner.solve` (linear-index path, may be empty)."""
+
+    path: np.ndarray
+    iterations: int = 0
+    history: list = field(default_factory=list)
+    pheromone: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+    postprocessed: bool = False
+
+
+class Planner:
+    """Base class: subclasses set ``name``, ``Options`` and implement ``_solve``.
+
+    Parameters
+    ----------
+    options : Options instance or mapping, optional
+        Algorithm options (unknown keys raise :class:`ConfigError` with "did you mean").
+    termination : Termination or mapping, optional
+        Stopping rule; each algorithm has its own default.
+    **overrides
+        Option values given as keywords.
+    """
+
+    name: str = "planner"
+    Options: type = object
+    default_termination: Termination = Termination()
+
+    def __init__(self, options: Any = None, termination: Termination | Mapping[str, Any] | None = None,
+                 **overrides: Any) -> None:
+        if isinstance(options, self.Options) and not overrides:
+            self.options = options
+        else:
+            base = asdict(options) if isinstance(options, self.Options) else dict(options or {})
+            self.options = from_mapping(self.Options, base, where=f"{self.name} options", **overrides)
+        if termination is None:
+            termination = self.default_termination
+        elif not isinstance(termination, Termination):
+            termination = from_mapping(Termination, termination, where="termination")
+        self.termination = termination
+
+    @property
+    def heuristic(self) -> str:
+        """Name of the heuristic this planner uses."""
+        return str(getattr(self.options, "heuristic", "none"))
+
+    def _solve(self, problem: PlanningProblem, rng: np.random.Generator,
+               pheromone: np.ndarray | None) -> RawPlan:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def solve(self, problem: PlanningProblem, seed: int | np.random.Generator | None = None,
+              pheromone: np.ndarray | None = None) -> PlanResult:
+        """Plan a path for *problem*.
+
+        Parameters
+        ----------
+        problem : PlanningProblem
+            Map, start and goal.
+        seed : int or numpy.random.Generator, optional
+            Seed of the run (same seed -> same result).
+        pheromone : numpy.ndarray, optional
+            Warm-start pheromone ``(n_cells, K)`` for colony planners (ignored by others).
+        """
+        from .postprocess import path_length_indices, remove_loops, shortcut
+
+        if not isinstance(problem, PlanningProblem):
+            raise MapError(f"solve() needs a PlanningProblem, got {type(problem).__name__}")
+        grid = problem.grid
+        if pheromone is not None:
+            pheromone = np.asarray(pheromone, dtype=float)
+            if pheromone.shape != grid.neighbours.shape:
+                raise ConfigError(f"pheromone must have shape {grid.neighbours.shape}, got {pheromone.shape}")
+        rng = make_rng(seed)
+        t0 = time.perf_counter()
+        if problem.start == problem.goal:
+            raw = RawPlan(np.array([problem.start_index], dtype=np.int64))
+        else:
+            raw = self._solve(problem, rng, pheromone)
+        found = raw.path.size > 0
+        if found:
+            idx = remove_loops(raw.path)
+            length = path_length_indices(grid, idx)
+            way = shortcut(grid, idx)
+            cells = grid.cells(idx)
+            way_cells = grid.cells(way)
+            smooth = float(sum(math.dist(a, b) for a, b in zip(way_cells[:-1], way_cells[1:])))
+        else:
+            cells, way_cells, length, smooth = [], [], math.inf, math.inf
+        elapsed = (time.perf_counter() - t0) * 1000.0
+        return PlanResult(found=found, path=cells, length=float(length), smoothed_path=way_cells,
+                          smoothed_length=smooth, time_ms=elapsed, algorithm=self.name,
+                          heuristic=self.heuristic, iterations=int(raw.iterations),
+                          history=[float(h) for h in raw.history],
+                          seed=seed if isinstance(seed, (int, np.integer)) else None,
+                          pheromone=raw.pheromone, info=dict(raw.info))
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.options!r}, {self.termination!r})"
+
+
+def planner_class(name: str) -> type[Planner]:
+    """The planner class registered under *name* (:class:`ConfigError` with "did you mean")."""
+    check_unknown([name], PLANNERS, "planner names")
+    module_name, cls_name = PLANNERS[name].split(":")
+    return getattr(importlib.import_module(module_name), cls_name)
+
+
+def planner(name: str, options: Any = None, termination: Termination | Mapping[str, Any] | None = None,
+            **overrides: Any) -> Planner:
+    """Build the planner *name* (one of :data:`PLANNERS`) with options.
+
+    Examples
+    --------
+    >>> p = planner("mmas", n_ants=8, heuristic="goal")            # doctest: +SKIP
+    >>> result = p.solve(PlanningProblem(grid, (0, 0), (9, 9)), seed=1)   # doctest: +SKIP
+    """
+    return planner_class(name)(options, termination, **overrides)
+
+
+def check_heuristic(value: str) -> str:
+    """Validate an ant heuristic name."""
+    if value not in HEURISTICS:
+        check_unknown([value], HEURISTICS, "heuristics")
+    return value
+
+
+def as_int(name: str, value: Any, low: int = 1) -> int:
+    """Validate an integer option >= *low*."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+def cells_of(grid: GridMap, path: Sequence[int]) -> list[tuple[int, ...]]:
+    """Coordinates of a linear-index path."""
+    return grid.cells(path)
