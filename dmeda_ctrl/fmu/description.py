@@ -64,7 +64,7 @@ def _fmi3(spec: ModelSpec, token: str, fixed_step: float) -> str:
              "  <ModelExchange " + _attrs(
                  modelIdentifier=spec.identifier, needsCompletedIntegratorStep="false",
                  canGetAndSetFMUState="true", canSerializeFMUState="true") + "/>",
-             "  <DefaultExperiment " + _attrs(startTime="0", stopTime=_fmt(spec.stop_time),
+             "  <DefaultExperiment " + _attrs(startTime=_fmt(spec.start_time), stopTime=_fmt(spec.stop_time),
                                               tolerance="1e-06", stepSize=_fmt(fixed_step)) + "/>",
              "  <ModelVariables>",
              "    <Float64 " + _attrs(name="time", valueReference=0, causality="independent",
@@ -101,7 +101,7 @@ def _fmi2(spec: ModelSpec, token: str, fixed_step: float) -> str:
              "  <CoSimulation " + _attrs(
                  modelIdentifier=spec.identifier, canHandleVariableCommunicationStepSize="true",
                  canGetAndSetFMUstate="true", canSerializeFMUstate="true") + "/>",
-             "  <DefaultExperiment " + _attrs(startTime="0", stopTime=_fmt(spec.stop_time),
+             "  <DefaultExperiment " + _attrs(startTime=_fmt(spec.start_time), stopTime=_fmt(spec.stop_time),
                                               tolerance="1e-06", stepSize=_fmt(fixed_step)) + "/>",
              "  <ModelVariables>"]
     rows = _groups(spec)

@@ -21,7 +21,8 @@ import casadi as ca
 from dmeda_ctrl.config import RobotParameters
 from dmeda_ctrl.errors import ModelError
 
-__all__ = ["FMUVariable", "ModelSpec", "model_spec", "plant_spec", "PLANT_INPUT_NAMES"]
+__all__ = ["FMUVariable", "ModelSpec", "model_spec", "plant_spec", "closed_loop_spec",
+           "PLANT_INPUT_NAMES", "CLOSED_LOOP_OUTPUT_NAMES"]
 
 #: Inputs of the plant FMU: the wheel torques, then the exogenous disturbances (default 0).
 PLANT_INPUT_NAMES = ("tau_r", "tau_l", "force_x", "force_y", "force_theta", "accel_v", "accel_omega")
@@ -76,8 +77,8 @@ class ModelSpec:
         Continuous states (with start values), inputs, tunable parameters, calculated outputs.
     function : casadi.Function
         ``eval(t, x, u, p) -> (xdot, y)``.
-    stop_time : float
-        Default experiment stop time [s].
+    stop_time, start_time : float
+        Default experiment stop and start time [s].
     """
 
     identifier: str
@@ -88,6 +89,7 @@ class ModelSpec:
     outputs: tuple[FMUVariable, ...]
     function: ca.Function
     stop_time: float = 10.0
+    start_time: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.identifier.isidentifier():
@@ -154,12 +156,12 @@ class ModelSpec:
 
 
 def model_spec(identifier: str, description: str, states, inputs, parameters, outputs,
-               function: ca.Function, stop_time: float = 10.0) -> ModelSpec:
+               function: ca.Function, stop_time: float = 10.0, start_time: float = 0.0) -> ModelSpec:
     """Build a :class:`ModelSpec` from ``(name, start, description)`` tuples or FMUVariables."""
     def conv(items):
         return tuple(v if isinstance(v, FMUVariable) else FMUVariable(*v) for v in items)
     return ModelSpec(identifier, description, conv(states), conv(inputs), conv(parameters),
-                     conv(outputs), function, stop_time)
+                     conv(outputs), function, stop_time, start_time)
 
 
 def plant_spec(params: RobotParameters | None = None,
@@ -189,3 +191,71 @@ def plant_spec(params: RobotParameters | None = None,
         [(n, 0.0, d[n]) for n in PLANT_INPUT_NAMES],
         [(n, float(v), d[n]) for n, v in zip(RobotParameters.PARAMETER_NAMES, params.as_vector())],
         [], f)
+
+
+#: Calculated outputs of the closed-loop FMU (the states, incl. z2_v/z2_omega, are outputs too).
+CLOSED_LOOP_OUTPUT_NAMES = (
+    "x_r", "y_r", "theta_r", "v_r", "omega_r", "position_error", "e_x", "e_y", "e_theta",
+    "v_c", "omega_c", "tau_r", "tau_l", "xt_v", "xt_omega",
+    "disturbance_estimate_error_v", "disturbance_estimate_error_omega")
+
+_CL_DESCRIPTIONS = {
+    "z1_v": "ESO estimate of v [m/s]", "z1_omega": "ESO estimate of omega [rad/s]",
+    "z2_v": "ESO estimate of the lumped disturbance on v [m/s2]",
+    "z2_omega": "ESO estimate of the lumped disturbance on omega [rad/s2]",
+    "x_r": "reference x [m]", "y_r": "reference y [m]", "theta_r": "reference heading [rad]",
+    "v_r": "reference forward velocity [m/s]", "omega_r": "reference yaw rate [rad/s]",
+    "position_error": "distance between robot and reference position [m]",
+    "e_x": "longitudinal tracking error in the robot frame [m]",
+    "e_y": "lateral tracking error in the robot frame [m]", "e_theta": "heading error [rad]",
+    "v_c": "kinematic velocity command [m/s]", "omega_c": "kinematic yaw-rate command [rad/s]",
+    "xt_v": "true lumped disturbance on v [m/s2]", "xt_omega": "true lumped disturbance on omega [rad/s2]",
+    "disturbance_estimate_error_v": "z2_v - xt_v [m/s2]",
+    "disturbance_estimate_error_omega": "z2_omega - xt_omega [rad/s2]",
+    "kx": "kinematic gain k_x [1/s]", "ky": "kinematic gain k_y [1/m2]",
+    "ktheta": "kinematic gain k_theta [1/m]", "eso_beta1": "ESO gain beta1 [1/s]",
+    "eso_beta2": "ESO gain beta2 [1/s2]", "kv": "velocity-loop gain k_v [1/s]",
+    "komega": "yaw-rate-loop gain k_omega [1/s]",
+    "tau_r": "commanded right wheel torque [N.m]", "tau_l": "commanded left wheel torque [N.m]",
+}
+
+
+def closed_loop_spec(loop, identifier: str = "dmeda_closed_loop", x0=None,
+                     stop_time: float | None = None) -> ModelSpec:
+    """The DME-DA closed loop (plant + ESO + controllers + reference) as a :class:`ModelSpec`.
+
+    Parameters
+    ----------
+    loop : dmeda_ctrl.models.closed_loop.ClosedLoop
+        The symbolic closed loop (its reference, a table for planned trajectories, is
+        compiled into the FMU).
+    x0 : array-like, optional
+        Start values of the states (default ``loop.x0()``).
+    stop_time : float, optional
+        Default experiment stop time (default: end of a table reference, else 20 s).
+
+    The FMU has no inputs; every closed-loop parameter (plant parameters and the
+    controller/observer gains, :attr:`ClosedLoop.parameter_names`) is tunable.
+    """
+    x0 = loop.x0() if x0 is None else x0
+    if len(x0) != loop.n_states:
+        raise ModelError(f"x0 needs {loop.n_states} values, got {len(x0)}")
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", loop.n_states)
+    u = ca.SX.sym("u", 0)
+    p = ca.SX.sym("p", len(loop.parameter_names))
+    xdot = loop.f(x, t, p)
+    ref, vc, _dvc, tau, _tau_applied, z2, xt, e = loop.outputs(x, t, p, ca.SX.zeros(2))
+    pos_err = ca.sqrt((ref[0] - x[0]) ** 2 + (ref[1] - x[1]) ** 2)
+    y = ca.vertcat(ref[0:5], pos_err, e, vc, tau, xt, z2 - xt)
+    f = ca.Function("dmeda_eval", [t, x, u, p], [xdot, y], ["t", "x", "u", "p"], ["xdot", "y"])
+    d = {**_PLANT_DESCRIPTIONS, **_CL_DESCRIPTIONS}
+    t0 = float(loop.t0)
+    t_end = loop.reference.t_end
+    stop = float(stop_time) if stop_time is not None else (float(t_end) if t_end is not None else t0 + 20.0)
+    states = [(n, float(v), d.get(n, "")) for n, v in zip(loop.state_names, x0)]
+    params = [(n, float(v), d.get(n, "")) for n, v in zip(loop.parameter_names, loop.p0)]
+    outputs = [(n, 0.0, d.get(n, "")) for n in CLOSED_LOOP_OUTPUT_NAMES]
+    desc = (f"DME-DA closed loop (plant + ESO + kinematic and dynamic controllers) tracking the "
+            f"'{loop.reference.name}' reference (dmeda_ctrl)")
+    return model_spec(identifier, desc, states, [], params, outputs, f, stop_time=stop, start_time=t0)
