@@ -136,3 +136,32 @@ def test_bad_inputs(kwargs, match):
     args.update(kwargs)
     with pytest.raises(AnalysisError, match=match):
         tracking_metrics(**args)
+
+
+# --- models/plots.py (figures are built from the same arrays as the metrics) ---------
+
+def test_plots_headless_and_atomic(tmp_path):
+    import matplotlib.pyplot as plt  # only to check that no pyplot figure is created
+
+    from dmeda_ctrl.models.plots import comparison_figure, disturbance_figure, save_figure, tracking_figure
+
+    before = plt.get_fignums()
+    t, st, rf = _line_run(n=201, duration=20.0, offset=lambda t: 0.5 * np.exp(-t))
+    xt = np.where((t % 10.0) < 5.0, 1.0, -1.0)
+    z2 = xt + 0.1
+    fig = tracking_figure(t, st, rf, commands=st[:, 3:5], z2=np.column_stack([z2, z2]),
+                          xt=np.column_stack([xt, xt]), title="run")
+    assert len(fig.axes) == 6
+    path = save_figure(fig, tmp_path / "sub" / "run.png")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    svg = save_figure(comparison_figure(t, {"a": st, "b": st}, rf), tmp_path / "cmp.svg")
+    assert svg.read_text().lstrip().startswith("<?xml")
+    save_figure(disturbance_figure(t, z2, xt, edges=(0.0, 5.0, 10.0, 15.0)), tmp_path / "d.pdf")
+    assert (tmp_path / "d.pdf").read_bytes()[:4] == b"%PDF"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cmp.svg", "d.pdf", "sub"]  # no temp files
+    assert plt.get_fignums() == before
+    with pytest.raises(AnalysisError, match="unsupported figure format 'xyz'"):
+        save_figure(fig, tmp_path / "f.xyz")
+    with pytest.raises(AnalysisError, match="give both z2 and xt"):
+        tracking_figure(t, st, rf, z2=z2)
+    assert not (tmp_path / "f.xyz").exists()
