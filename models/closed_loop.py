@@ -19,7 +19,7 @@ Signal flow inside ``f(x, t, p)``::
     ref = reference(t);  w = disturbance(t);  y = V ⊙ (1 + noise)
     V_c = kinematic(q, ref);  V̇_c = kinematic_rate(q, y, ref)
     τ   = sat(velocity_controller(xc, y, V_c, V̇_c, z or 0, k))
-    ż   = eso(z, y, M̄_nom⁻¹ B̄_nom τ)           (the ESO sees the *commanded* torque)
+    ż   = eso(z, y, M̄_nom⁻¹ B̄_nom τ)           (commanded τ, or the applied one: eso_input)
     ẋ_plant = plant(x_plant, τ_applied, p_plant, w)
 
 ``τ_applied = τ`` without delay; with ``options.delay = T > 0`` the continuous model uses a
@@ -86,6 +86,11 @@ class ClosedLoopOptions:
     use_eso : bool
         Feed the ESO state to the velocity controller (True) or zeros (no compensation;
         the observer still runs so its estimate can be inspected).
+    eso_input : {"commanded", "applied"}
+        Torque the ESO's known-input term ``M̄⁻¹B̄τ`` uses: the commanded one (default;
+        the controller ignores the delay) or the applied, delayed one (the controller
+        knows its actuator delay and replays its own past commands — a delayed-input ESO).
+        Identical without delay.
     """
 
     torque_limit: float | None = None
@@ -93,6 +98,7 @@ class ClosedLoopOptions:
     pade_order: int = 2
     noise: float = 0.0
     use_eso: bool = True
+    eso_input: str = "commanded"
 
     def __post_init__(self) -> None:
         if self.torque_limit is not None:
@@ -101,6 +107,8 @@ class ClosedLoopOptions:
         object.__setattr__(self, "noise", require_nonnegative("noise", self.noise))
         if self.pade_order not in (1, 2):
             raise ModelError(f"pade_order must be 1 or 2, got {self.pade_order!r}")
+        if self.eso_input not in ("commanded", "applied"):
+            raise ModelError(f"eso_input must be 'commanded' or 'applied', got {self.eso_input!r}")
         if not isinstance(self.use_eso, bool):
             raise ModelError(f"use_eso must be True or False, got {self.use_eso!r}")
 
@@ -339,11 +347,12 @@ def closed_loop(config: Config | None = None, reference: Reference | str | None 
     tau = tau_raw if lim is None else ca.fmin(ca.fmax(tau_raw, -lim), lim)
     p_nominal = ca.DM(config.robot.as_vector())
     alpha = 1.0 if config.eso.is_linear else config.eso.alpha
-    zdot = eso_rhs(z, y, control_acceleration(tau, p_nominal), beta[0], beta[1], alpha,
-                   config.eso.delta)
 
     def core_rate(tau_applied):
         xdot_plant = plant.f(xk[0:5], tau_applied, pp, w)
+        tau_eso = tau if options.eso_input == "commanded" else tau_applied
+        zdot = eso_rhs(z, y, control_acceleration(tau_eso, p_nominal), beta[0], beta[1], alpha,
+                       config.eso.delta)
         return ca.vertcat(xdot_plant, zdot, xc_dot)
 
     if n_delay:

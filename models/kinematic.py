@@ -74,8 +74,9 @@ def kinematic_law(q, ref, kx, ky, ktheta):
     """
     e = tracking_errors(q, ref)
     vr, wr = ref[3], ref[4]
-    vc = vr * ca.cos(e[2]) + kx * e[0]
-    wc = wr + vr * (ky * e[1] + ktheta * ca.sin(e[2]))
+    dth = ref[2] - q[2]  # cos/sin of the unwrapped difference equal those of e_θ
+    vc = vr * ca.cos(dth) + kx * e[0]
+    wc = wr + vr * (ky * e[1] + ktheta * ca.sin(dth))
     return ca.vertcat(vc, wc)
 
 
