@@ -67,6 +67,7 @@ REFERENCE_NAMES = ("x_r", "y_r", "theta_r", "v_r", "omega_r", "dv_r", "domega_r"
 REFERENCE_FORMAT = "dmeda-reference"
 _SERIES_KEYS = ("t", "x", "y", "theta", "v", "omega", "dv", "domega")
 _REQUIRED_KEYS = ("t", "x", "y", "theta", "v", "omega")
+_METHODS = ("interpolant", "pw_lin")
 TABLE_KEYS = ("format", "version") + _SERIES_KEYS + ("meta",)
 """Accepted top-level keys of a reference file."""
 
@@ -241,7 +242,8 @@ def _validate_series(series: dict[str, np.ndarray]) -> None:
 
 
 def table_reference(t, x, y, theta, v, omega, dv=None, domega=None,
-                    meta: Mapping[str, Any] | None = None, name: str = "table") -> Reference:
+                    meta: Mapping[str, Any] | None = None, name: str = "table",
+                    method: str = "interpolant") -> Reference:
     """Reference interpolated linearly in time from samples.
 
     Parameters
@@ -256,6 +258,11 @@ def table_reference(t, x, y, theta, v, omega, dv=None, domega=None,
         Free-form metadata.
     name : str
         Name of the reference.
+    method : {"interpolant", "pw_lin"}
+        ``"interpolant"`` (default): one CasADi linear interpolant called from SX (compact,
+        code-generates; the SX graph holds a call node). ``"pw_lin"``: a pure SX
+        piecewise-linear expression without call nodes (O(N) nodes; for tools that accept
+        only elementary SX operations, e.g. symbolic FMU export).
 
     Raises
     ------
@@ -277,10 +284,19 @@ def table_reference(t, x, y, theta, v, omega, dv=None, domega=None,
         series["domega"] = np.gradient(series["omega"], tt)
     table = {k: series[k] for k in _SERIES_KEYS}
     values = np.column_stack([table[k] for k in _SERIES_KEYS[1:]])
-    lut = ca.interpolant("reference_table", "linear", [tt], values.ravel(order="C"))
     t0, t1 = float(tt[0]), float(tt[-1])
     ts = ca.SX.sym("t")
-    inside = lut(ca.fmin(ca.fmax(ts, t0), t1))
+    clamped = ca.fmin(ca.fmax(ts, t0), t1)
+    if method == "interpolant":
+        lut = ca.interpolant("reference_table", "linear", [tt], values.ravel(order="C"))
+        inside = lut(clamped)
+    elif method == "pw_lin":
+        grid = ca.DM(tt)
+        inside = ca.vertcat(*[ca.pw_lin(clamped, grid, ca.DM(values[:, k])) for k in range(7)])
+    else:
+        raise ReferenceFileError(
+            f"unknown interpolation method {method!r}{_suggest(str(method), _METHODS)} "
+            f"valid: {', '.join(_METHODS)}")
     outside = ca.logic_or(ts < t0, ts > t1)
     ref = ca.vertcat(inside[0], inside[1], inside[2],
                      *[ca.if_else(outside, 0.0, inside[k]) for k in range(3, 7)])
@@ -294,8 +310,12 @@ def _suggest(key: str, valid: Sequence[str]) -> str:
     return f"; did you mean {close[0]!r}?" if close else ""
 
 
-def reference_from_table(data: Mapping[str, Any], where: str = "reference table") -> Reference:
-    """Build a :class:`Reference` from a mapping in the file format (validated)."""
+def reference_from_table(data: Mapping[str, Any], where: str = "reference table",
+                         method: str = "interpolant") -> Reference:
+    """Build a :class:`Reference` from a mapping in the file format (validated).
+
+    *method* is passed to :func:`table_reference`.
+    """
     if not isinstance(data, Mapping):
         raise ReferenceFileError(f"{where}: top level must be a JSON object")
     for key in data:
@@ -317,13 +337,15 @@ def reference_from_table(data: Mapping[str, Any], where: str = "reference table"
     try:
         return table_reference(*(data[k] for k in _REQUIRED_KEYS), dv=data.get("dv"),
                                domega=data.get("domega"), meta=meta,
-                               name=str((meta or {}).get("name", "table")))
+                               name=str((meta or {}).get("name", "table")), method=method)
     except ReferenceFileError as exc:
         raise ReferenceFileError(f"{where}: {exc}") from None
 
 
-def load_reference(path: str | os.PathLike[str]) -> Reference:
+def load_reference(path: str | os.PathLike[str], method: str = "interpolant") -> Reference:
     """Read a reference-trajectory JSON file (validated, see module docstring).
+
+    *method* (``"interpolant"`` or ``"pw_lin"``) is passed to :func:`table_reference`.
 
     Raises
     ------
@@ -342,7 +364,7 @@ def load_reference(path: str | os.PathLike[str]) -> Reference:
     except json.JSONDecodeError as exc:
         raise ReferenceFileError(
             f"reference file {str(path)!r} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
-    ref = reference_from_table(data, where=f"reference file {str(path)!r}")
+    ref = reference_from_table(data, where=f"reference file {str(path)!r}", method=method)
     if ref.name == "table":
         ref = Reference(function=ref.function, name=path.stem, duration=ref.duration,
                         t0=ref.t0, meta=ref.meta, table=ref.table)
@@ -375,11 +397,11 @@ def save_reference(reference_or_table: Reference | Mapping[str, Any],
     return atomic_write_text(path, dumps_json(table) + "\n")
 
 
-def reference_from_spec(spec: str) -> Reference:
+def reference_from_spec(spec: str, method: str = "interpolant") -> Reference:
     """Map a CLI string to a reference: ``"line"``, ``"circle"`` or a ``.json`` file path.
 
     ``"line"`` is :func:`line_reference` and ``"circle"`` :func:`circle_reference` with
-    their defaults.
+    their defaults; files are read with :func:`load_reference` (*method* as there).
     """
     spec = str(spec).strip()
     if spec == "line":
@@ -387,7 +409,7 @@ def reference_from_spec(spec: str) -> Reference:
     if spec == "circle":
         return circle_reference()
     if spec.lower().endswith(".json") or os.path.exists(spec):
-        return load_reference(spec)
+        return load_reference(spec, method=method)
     raise ReferenceFileError(
         f"unknown reference {spec!r}{_suggest(spec, ('line', 'circle'))} "
         "(expected 'line', 'circle' or a path to a .json reference file)")

@@ -212,3 +212,19 @@ def test_table_reference_embeds_in_sx_mapaccum_and_codegen(tmp_path, monkeypatch
         pytest.fail(f"generated C does not compile: {proc.stderr[:500]}")
     compiled = ca.external("acc", str(so))
     assert np.allclose(np.asarray(compiled(0.0, times)).ravel(), expected, atol=1e-12)
+
+
+def test_pw_lin_method_matches_interpolant_without_call_nodes():
+    rng = np.random.default_rng(3)
+    t = np.sort(rng.uniform(0.0, 10.0, 40))
+    cols = [np.cumsum(rng.normal(size=40)) for _ in range(5)]
+    a = table_reference(t, *cols)
+    b = table_reference(t, *cols, method="pw_lin")
+    probe = np.concatenate([rng.uniform(-2.0, 12.0, 200), t])
+    assert np.allclose(a.sample(probe), b.sample(probe), atol=1e-12)
+
+    def calls(fun):
+        return sum(fun.instruction_id(k) == ca.OP_CALL for k in range(fun.n_instructions()))
+    assert calls(a.function) >= 1 and calls(b.function) == 0
+    with pytest.raises(ReferenceFileError, match="did you mean 'pw_lin'"):
+        table_reference(t, *cols, method="pwlin")
