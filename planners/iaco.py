@@ -1,0 +1,114 @@
+"""IACO baseline: improved ant colony with a goal-directed heuristic and adaptive evaporation.
+
+A representative of the "improved ACO" family the paper compares with:
+
+* heuristic ``goal`` by default, η_ij = 1/(d_ij + h_j) with the octile distance h
+  (any of ``local``/``goal``/``field`` may be chosen for side-by-side runs);
+* Ant-System deposit: every successful ant k adds Q/L_k on its edges, plus an elitist
+  deposit ``elite``·Q/L_best on the global-best path;
+* adaptive evaporation: ρ starts at ``rho_max`` and decays geometrically
+  (ρ ← max(ρ_min, ``rho_decay``·ρ)) while the colony improves, so the search settles;
+  after ``stagnation_reset`` iterations without improvement ρ jumps back to ``rho_max``
+  to forget stale trails (diversification);
+* τ has a floor ``tau_floor``·τ0 so no edge becomes unreachable; no upper bound (not MMAS).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from dmeda_ctrl.options import require_in_range, require_nonnegative, require_positive
+
+from .antwalk import Colony, deposit_many
+from .base import Planner, PlanningProblem, RawPlan, Termination, as_int, check_heuristic
+from .grid import octile_distance
+
+__all__ = ["IACOOptions", "IACOPlanner"]
+
+
+@dataclass(frozen=True)
+class IACOOptions:
+    """Options of :class:`IACOPlanner` (see the module docstring)."""
+
+    n_ants: int = 10
+    alpha: float = 1.0
+    beta: float = 4.0
+    q0: float = 0.2
+    q: float = 1.0
+    elite: float = 2.0
+    rho_max: float = 0.5
+    rho_min: float = 0.1
+    rho_decay: float = 0.9
+    stagnation_reset: int = 6
+    tau_floor: float = 1e-3
+    heuristic: str = "goal"
+    epsilon: float = 0.1
+
+    def __post_init__(self) -> None:
+        as_int("n_ants", self.n_ants)
+        as_int("stagnation_reset", self.stagnation_reset)
+        require_positive("alpha", self.alpha)
+        require_nonnegative("beta", self.beta)
+        require_in_range("q0", self.q0, 0.0, 1.0, high_open=True)
+        require_positive("q", self.q)
+        require_nonnegative("elite", self.elite)
+        require_in_range("rho_max", self.rho_max, 0.0, 1.0, low_open=True, high_open=True)
+        require_in_range("rho_min", self.rho_min, 0.0, self.rho_max, low_open=True)
+        require_in_range("rho_decay", self.rho_decay, 0.0, 1.0, low_open=True)
+        require_in_range("tau_floor", self.tau_floor, 0.0, 1.0, low_open=True)
+        require_positive("epsilon", self.epsilon)
+        check_heuristic(self.heuristic)
+
+
+class IACOPlanner(Planner):
+    """IACO baseline (Ant System + elitism + adaptive evaporation, goal-directed η)."""
+
+    name = "iaco"
+    Options = IACOOptions
+    default_termination = Termination(max_iterations=60, stagnation=15)
+
+    def _solve(self, problem: PlanningProblem, rng: np.random.Generator,
+               pheromone: np.ndarray | None) -> RawPlan:
+        o = self.options
+        t0 = time.perf_counter()
+        bound = max(octile_distance(problem.start, problem.goal), 1.0)
+        tau0 = o.q / bound
+        colony = Colony(problem.grid, problem.start_index, problem.goal_index, o.heuristic, o.epsilon,
+                        o.n_ants, tau0, pheromone)
+        empty = np.zeros(0, dtype=np.int64)
+        if colony.unreachable:
+            return RawPlan(empty, pheromone=colony.tau)
+        rho = o.rho_max
+        history: list[float] = []
+        since, since_reset, it = 0, 0, 0
+        rhos: list[float] = []
+        while True:
+            it += 1
+            before = colony.best_length
+            if colony.walk(o.n_ants, o.alpha, o.beta, o.q0, rng) < 0 or \
+                    not np.isfinite(colony.lengths[:o.n_ants]).all():
+                return RawPlan(empty, iterations=it, history=history, pheromone=colony.tau)
+            n = o.n_ants
+            amounts = o.q / colony.lengths[:n]
+            deposit_many(colony.tau, rho, colony.paths[:n], colony.dirs[:n], colony.lens[:n], amounts,
+                         o.tau_floor * tau0)
+            if o.elite > 0:
+                bp, bd = colony.best_path, colony.best_dirs
+                colony.tau[bp[:-1], bd[:-1]] += o.elite * o.q / colony.best_length
+            history.append(colony.best_length)
+            rhos.append(rho)
+            improved = colony.best_length < before - 1e-12
+            since = 0 if improved else since + 1
+            since_reset = 0 if improved else since_reset + 1
+            if since_reset >= o.stagnation_reset:
+                rho, since_reset = o.rho_max, 0
+            else:
+                rho = max(o.rho_min, o.rho_decay * rho)
+            if self.termination.done(it, since, time.perf_counter() - t0):
+                break
+        return RawPlan(colony.best_path, iterations=it, history=history, pheromone=colony.tau,
+                       info={"final_rho": rho, "mean_rho": float(np.mean(rhos)) if rhos else math.nan})
