@@ -242,8 +242,10 @@ class SimulationResult:
         """
         from .plots import save_figure, tracking_figure
 
+        title = (f"{self.meta.get('controller', '')} tracking {self.meta.get('reference', '')} "
+                 f"(disturbance {self.meta.get('disturbance', '')})")
         fig = tracking_figure(self.t, self.states[:, :5], self.refs, commands=self.commands,
-                              z2=self.z2, xt=self.xt)
+                              z2=self.z2, xt=self.xt, title=title)
         if path is not None:
             save_figure(fig, path)
         return fig

@@ -1,17 +1,149 @@
-"""``dmeda track``: placeholder registration; the owning issue replaces this module."""
+"""``dmeda track``: closed-loop tracking of a reference with DME-DA or a baseline controller.
+
+Examples::
+
+    dmeda track --reference circle --controller dme-da --json
+    dmeda track --reference line --disturbance square --duration 300 --eso-beta1 160 --eso-beta2 110
+    dmeda track --reference plan.json --noise 0.2 --seed 1 --plot tracking.png
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
+import time
 
-from ..errors import DmedaError
+from ..errors import ConfigError
 
-HELP = "track (under construction)"
+HELP = "simulate closed-loop trajectory tracking (DME-DA or a baseline) and report the errors"
+
+_DEFAULT_DURATION = 30.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``dmeda track`` (DESIGN.md §9)."""
+    parser.add_argument("--reference", default="circle", metavar="line|circle|PATH.json",
+                        help="reference trajectory (default: circle)")
+    parser.add_argument("--controller", default="dme-da", metavar="NAME",
+                        help="velocity controller: dme-da (default), pso-ga-pid, aco-nn, ga-smc")
+    parser.add_argument("--duration", type=float, default=None, metavar="T",
+                        help=f"simulated time [s] (default: a file reference's duration, else {_DEFAULT_DURATION:g})")
+    parser.add_argument("--disturbance", default="constant", choices=("none", "constant", "square"),
+                        help="none, the paper's constant disturbance (default), or constant + the "
+                             "±10 m/s² / 100 s square wave on the v channel")
+    parser.add_argument("--noise", type=float, default=0.0, metavar="FRACTION",
+                        help="multiplicative uniform noise on the measured velocities (e.g. 0.2)")
+    parser.add_argument("--delay", type=float, default=0.0, metavar="SECONDS",
+                        help="actuation delay [s] (exact shift register with --method rk4)")
+    parser.add_argument("--torque-limit", type=float, default=None, metavar="NM",
+                        help="wheel torque saturation [N·m] (default: none)")
+    parser.add_argument("--eso-beta1", type=float, default=None, metavar="B1", help="ESO gain β1")
+    parser.add_argument("--eso-beta2", type=float, default=None, metavar="B2", help="ESO gain β2")
+    parser.add_argument("--eso-bandwidth", type=float, default=None, metavar="W",
+                        help="ESO bandwidth ω_o [rad/s]: β1 = 2ω_o, β2 = ω_o²")
+    parser.add_argument("--no-eso", action="store_true", help="disable the ESO compensation")
+    parser.add_argument("--initial-offset", type=float, default=0.0, metavar="METRES",
+                        help="initial lateral offset from the reference, positive to the left")
+    parser.add_argument("--dt", type=float, default=1e-3, help="fixed step / output interval [s] (default 1e-3)")
+    parser.add_argument("--method", choices=("rk4", "cvodes"), default="rk4",
+                        help="rk4: compiled fixed step (fast, default); cvodes: adaptive (accurate)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the measurement noise (default 0)")
+    parser.add_argument("--plot", metavar="FILE", default=None, help="write the tracking figure (PNG/SVG/PDF)")
+    parser.add_argument("--csv", metavar="FILE", default=None, help="write the time series as CSV")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
+def _finite(name: str, value: float | None, low: float | None = None, strict: bool = False) -> None:
+    if value is None:
+        return
+    if not math.isfinite(value):
+        raise ConfigError(f"{name} must be finite, got {value!r}")
+    if low is not None and (value <= low if strict else value < low):
+        raise ConfigError(f"{name} must be {'>' if strict else '>='} {low:g}, got {value!r}")
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    _finite("--duration", args.duration, 0.0, strict=True)
+    _finite("--noise", args.noise, 0.0)
+    _finite("--delay", args.delay, 0.0)
+    _finite("--torque-limit", args.torque_limit, 0.0, strict=True)
+    _finite("--eso-beta1", args.eso_beta1, 0.0, strict=True)
+    _finite("--eso-beta2", args.eso_beta2, 0.0, strict=True)
+    _finite("--eso-bandwidth", args.eso_bandwidth, 0.0, strict=True)
+    _finite("--initial-offset", args.initial_offset)
+    _finite("--dt", args.dt, 0.0, strict=True)
+    if (args.eso_beta1 is None) != (args.eso_beta2 is None):
+        raise ConfigError("--eso-beta1 and --eso-beta2 must be given together")
+    if args.eso_bandwidth is not None and args.eso_beta1 is not None:
+        raise ConfigError("give either --eso-beta1/--eso-beta2 or --eso-bandwidth, not both")
+    if args.noise > 0 and args.method == "cvodes":
+        raise ConfigError("--noise needs --method rk4 (noise is sampled per fixed step)")
+
+
+def _config(args: argparse.Namespace):
+    from ..config import ESOGains
+    from . import config_from_args
+
+    config = config_from_args(args)
+    eso = config.eso
+    if args.eso_bandwidth is not None:
+        eso = ESOGains.from_bandwidth(args.eso_bandwidth, alpha=eso.alpha, delta=eso.delta)
+    elif args.eso_beta1 is not None:
+        eso = ESOGains(beta1=args.eso_beta1, beta2=args.eso_beta2, alpha=eso.alpha, delta=eso.delta)
+    return dataclasses.replace(config, eso=eso)
+
+
+def _text(payload: dict) -> str:
+    def fmt(v):
+        return "n/a" if v is None else f"{v:.6g}"
+
+    return "\n".join([
+        f"tracking {payload['reference']} with {payload['controller']} for {payload['duration']:g} s "
+        f"(disturbance {payload['disturbance']}, ESO β1={payload['eso_beta1']:g} β2={payload['eso_beta2']:g})",
+        f"position error max       {fmt(payload['position_error_max'])} m",
+        f"position error rms       {fmt(payload['position_error_rms'])} m",
+        f"steady position err max  {fmt(payload['steady_position_error_max'])} m (t >= 5 s)",
+        f"disturbance est. err max {fmt(payload['disturbance_estimate_error_max'])} m/s² (outside edge windows)",
+        f"overshoot                {fmt(payload['overshoot_percent'])} %",
+    ] + ([f"plot: {payload['plot']}"] if payload.get("plot") else []))
+
+
 def run(args: argparse.Namespace) -> int:
-    raise DmedaError("dmeda track is not available in this build yet")
+    """Run the tracking simulation and report the metrics."""
+    _check_args(args)
+    from ..models.closed_loop import ClosedLoopOptions, closed_loop
+    from ..models.disturbance import disturbance_from_spec
+    from ..models.reference import reference_from_spec
+    from ..models.simulate import simulate
+    from ..models.velocity import get_velocity_controller
+
+    start = time.perf_counter()
+    config = _config(args)
+    reference = reference_from_spec(args.reference)
+    controller = get_velocity_controller(args.controller, config)
+    duration = args.duration
+    if duration is None:
+        duration = reference.duration if reference.duration else _DEFAULT_DURATION
+    options = ClosedLoopOptions(torque_limit=args.torque_limit, delay=args.delay, noise=args.noise,
+                                use_eso=not args.no_eso)
+    loop = closed_loop(config, reference, disturbance_from_spec(args.disturbance), controller, options)
+    result = simulate(loop, duration, dt=args.dt, method=args.method, seed=args.seed,
+                      initial_offset=args.initial_offset)
+    payload = dict(result.metrics.to_dict())
+    payload.update(controller=args.controller, reference=reference.name, disturbance=args.disturbance,
+                   duration=float(duration), dt=args.dt, method=args.method, seed=args.seed,
+                   noise=args.noise, delay=result.meta.get("delay", 0.0), eso_beta1=config.eso.beta1,
+                   eso_beta2=config.eso.beta2, use_eso=not args.no_eso,
+                   initial_offset=args.initial_offset, compiled=result.meta.get("compiled"))
+    if args.plot:
+        result.plot(args.plot)
+        payload["plot"] = str(args.plot)
+    if args.csv:
+        result.save_csv(args.csv)
+        payload["csv"] = str(args.csv)
+    payload["wall_time_s"] = time.perf_counter() - start
+    from ..cli import emit
+
+    emit(args, payload, lambda: _text(payload))
+    return 0
