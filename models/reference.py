@@ -100,6 +100,18 @@ class Reference:
     meta: Mapping[str, Any] | None = field(default=None, compare=False)
     table: Mapping[str, np.ndarray] | None = field(default=None, repr=False, compare=False)
 
+    def __post_init__(self) -> None:
+        fun = self.function
+        if not isinstance(fun, ca.Function) or fun.n_in() != 1 or fun.n_out() != 1 \
+                or fun.numel_in(0) != 1 or fun.numel_out(0) != len(REFERENCE_NAMES):
+            raise ReferenceFileError(
+                "Reference.function must be a casadi Function t[1] -> ref[7], got "
+                f"{fun!r}")
+        if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
+            raise ReferenceFileError(f"reference duration must be > 0 or None, got {self.duration!r}")
+        if not math.isfinite(self.t0):
+            raise ReferenceFileError(f"reference t0 must be finite, got {self.t0!r}")
+
     @property
     def t_end(self) -> float | None:
         """End time ``t0 + duration`` or ``None`` when unbounded."""

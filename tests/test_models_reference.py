@@ -228,3 +228,11 @@ def test_pw_lin_method_matches_interpolant_without_call_nodes():
     assert calls(a.function) >= 1 and calls(b.function) == 0
     with pytest.raises(ReferenceFileError, match="did you mean 'pw_lin'"):
         table_reference(t, *cols, method="pwlin")
+
+
+def test_reference_rejects_wrong_function():
+    t = ca.SX.sym("t")
+    with pytest.raises(ReferenceFileError, match=r"t\[1\] -> ref\[7\]"):
+        Reference(function=ca.Function("r", [t], [ca.vertcat(t, t)]), name="bad")
+    with pytest.raises(ReferenceFileError, match="duration must be > 0"):
+        Reference(function=line_reference().function, name="x", duration=0.0)
