@@ -1,0 +1,412 @@
+"""Shared interface of the continuous optimisers (pymoo-style Problem / Algorithm / Termination).
+
+* :class:`~dmeda_ctrl.planners.continuous.problems.Problem` — what to minimise;
+* :class:`Optimizer` — how (subclasses implement :meth:`Optimizer._run`);
+* :class:`Termination` — when to stop.
+
+Evaluations are counted centrally by :class:`Run`, which wraps the objective: an algorithm
+asks :meth:`Run.evaluate` for a batch of points; once the evaluation budget is spent the
+remaining rows of a batch are *not* evaluated and come back as ``+inf``.  So every
+algorithm spends exactly the same number of objective evaluations.  One ``seed`` makes one
+:class:`numpy.random.Generator`, passed down to the algorithm and to the (noisy) objective:
+the same seed gives the same result.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from dmeda_ctrl.errors import ConfigError, PlanningError
+from dmeda_ctrl.options import from_mapping
+
+from .problems import Problem, custom_problem
+
+__all__ = [
+    "Termination",
+    "termination",
+    "OptimizeResult",
+    "Run",
+    "Optimizer",
+    "OPTIMIZERS",
+    "ALIASES",
+    "register",
+    "optimizer",
+    "minimize",
+    "as_generator",
+    "reflect_into_bounds",
+    "require_int",
+]
+
+
+def require_int(name: str, value: Any, minimum: int = 1) -> int:
+    """Return *value* as an int >= *minimum* or raise :class:`ConfigError`."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def as_generator(seed: int | np.random.Generator | None) -> np.random.Generator:
+    """One :class:`numpy.random.Generator` from an int seed (or pass a Generator through)."""
+    if isinstance(seed, np.random.Generator):
+        return seed
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+        raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
+    return np.random.default_rng(seed)
+
+
+def reflect_into_bounds(X: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Reflect the rows of *X* at the box faces (then clip what is still outside)."""
+    X = np.where(X < lower, 2.0 * lower - X, X)
+    X = np.where(X > upper, 2.0 * upper - X, X)
+    return np.clip(X, lower, upper)
+
+
+# --------------------------------------------------------------------------- Termination
+@dataclass(frozen=True)
+class Termination:
+    """When a run stops (whichever comes first).
+
+    Parameters
+    ----------
+    max_evaluations : int or None
+        Objective-evaluation budget (the comparison currency between algorithms).
+    max_iterations : int or None
+        Iteration (generation) limit.
+    target : float or None
+        Stop once the best observed value is <= target.
+    stagnation : int or None
+        Stop after this many consecutive iterations without an improvement of the best
+        value by more than ``stagnation_tol`` (absolute).
+    stagnation_tol : float
+        Improvement threshold for *stagnation*.
+    """
+
+    max_evaluations: int | None = None
+    max_iterations: int | None = None
+    target: float | None = None
+    stagnation: int | None = None
+    stagnation_tol: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("max_evaluations", "max_iterations", "stagnation"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ConfigError(f"termination {name} must be an integer >= 1, got {value!r}")
+            object.__setattr__(self, name, int(value))
+        if self.max_evaluations is None and self.max_iterations is None:
+            raise ConfigError("termination needs max_evaluations or max_iterations")
+        if self.target is not None and not math.isfinite(float(self.target)):
+            raise ConfigError(f"termination target must be finite, got {self.target!r}")
+        if not (math.isfinite(float(self.stagnation_tol)) and self.stagnation_tol >= 0):
+            raise ConfigError(f"termination stagnation_tol must be >= 0, got {self.stagnation_tol!r}")
+
+
+def termination(max_evaluations: int | None = None, **kwargs: Any) -> Termination:
+    """Factory for :class:`Termination` (unknown keywords -> ConfigError with suggestion)."""
+    return from_mapping(Termination, kwargs, where="termination", max_evaluations=max_evaluations)
+
+
+# --------------------------------------------------------------------------- result
+@dataclass(frozen=True)
+class OptimizeResult:
+    """Outcome of one optimisation run.
+
+    Attributes
+    ----------
+    x_best : ndarray (D,)
+        Best point evaluated.
+    f_best : float
+        Its observed objective value (noise included for noisy problems).
+    f_true : float
+        Its noise-free value (equals ``f_best`` for deterministic problems).
+    evaluations, iterations : int
+        Objective evaluations spent and iterations (generations) run.
+    history : ndarray (iterations, 3)
+        Rows ``(iteration, evaluations so far, best-so-far observed value)``.
+    algorithm, problem : str
+        Names.
+    time_s : float
+        Wall time of the run.
+    stop_reason : str
+        Which termination criterion fired.
+    """
+
+    x_best: np.ndarray
+    f_best: float
+    f_true: float
+    evaluations: int
+    iterations: int
+    history: np.ndarray = field(repr=False)
+    algorithm: str
+    problem: str
+    time_s: float
+    stop_reason: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary (history as a list of dicts)."""
+        return {
+            "algorithm": self.algorithm,
+            "problem": self.problem,
+            "best": self.f_best,
+            "best_true": self.f_true,
+            "x_best": [float(v) for v in self.x_best],
+            "evaluations": self.evaluations,
+            "iterations": self.iterations,
+            "history": [{"iteration": int(i), "evaluations": int(e), "best": float(b)}
+                        for i, e, b in self.history],
+            "time_s": self.time_s,
+            "stop_reason": self.stop_reason,
+        }
+
+
+# --------------------------------------------------------------------------- run state
+class Run:
+    """State of one run: counted evaluations, best-so-far, history, termination checks.
+
+    Algorithms use :attr:`rng`, :attr:`problem`, :meth:`evaluate`, :meth:`next_iteration`
+    and :meth:`done`; nothing else touches the objective.
+    """
+
+    def __init__(self, problem: Problem, term: Termination, rng: np.random.Generator) -> None:
+        self.problem = problem
+        self.termination = term
+        self.rng = rng
+        self.evaluations = 0
+        self.iterations = 0
+        self.best_f = math.inf
+        self.best_x = np.full(problem.dim, np.nan)
+        self._history: list[tuple[int, int, float]] = []
+        self._last_improvement_f = math.inf
+        self._stagnant = 0
+        self.stop_reason = ""
+        self._tol = 1e-9 * (problem.upper - problem.lower)
+
+    @property
+    def budget(self) -> float:
+        """Evaluation budget (``inf`` if unlimited)."""
+        m = self.termination.max_evaluations
+        return math.inf if m is None else m
+
+    @property
+    def remaining(self) -> float:
+        """Evaluations left."""
+        return self.budget - self.evaluations
+
+    def batch(self, n: int) -> int:
+        """Size of the next batch: *n*, shortened to the evaluations left (at least 1)."""
+        rem = self.remaining
+        return int(max(1, min(n, rem))) if math.isfinite(rem) else int(n)
+
+    def evaluate(self, X: np.ndarray) -> np.ndarray:
+        """Evaluate the rows of *X* (counted); rows beyond the budget return ``+inf``.
+
+        Raises
+        ------
+        PlanningError
+            If a point lies outside the problem's bounds (an algorithm bug).
+        """
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        if X.shape[1] != self.problem.dim:
+            raise PlanningError(f"batch has {X.shape[1]} columns, problem has dim {self.problem.dim}")
+        if np.any(X < self.problem.lower - self._tol) or np.any(X > self.problem.upper + self._tol):
+            raise PlanningError("optimiser proposed a point outside the bounds")
+        X = self.problem.clip(X)
+        n = X.shape[0]
+        m = int(min(n, max(0, self.remaining)))
+        f = np.full(n, np.inf)
+        if m > 0:
+            fm = self.problem.evaluate(X[:m], self.rng)
+            fm = np.where(np.isnan(fm), np.inf, fm)
+            f[:m] = fm
+            self.evaluations += m
+            i = int(np.argmin(fm))
+            if fm[i] < self.best_f:
+                self.best_f = float(fm[i])
+                self.best_x = X[i].copy()
+        return f
+
+    def next_iteration(self) -> None:
+        """Close an iteration: record the best-so-far value and update stagnation."""
+        self.iterations += 1
+        self._history.append((self.iterations, self.evaluations, self.best_f))
+        if self._last_improvement_f - self.best_f > self.termination.stagnation_tol:
+            self._last_improvement_f = self.best_f
+            self._stagnant = 0
+        else:
+            self._stagnant += 1
+
+    def done(self) -> bool:
+        """True once a termination criterion holds (sets :attr:`stop_reason`)."""
+        t = self.termination
+        if t.max_evaluations is not None and self.evaluations >= t.max_evaluations:
+            self.stop_reason = "max_evaluations"
+        elif t.max_iterations is not None and self.iterations >= t.max_iterations:
+            self.stop_reason = "max_iterations"
+        elif t.target is not None and self.best_f <= t.target:
+            self.stop_reason = "target"
+        elif t.stagnation is not None and self._stagnant >= t.stagnation:
+            self.stop_reason = "stagnation"
+        else:
+            return False
+        return True
+
+    def uniform(self, n: int) -> np.ndarray:
+        """*n* points uniform in the box."""
+        p = self.problem
+        return p.lower + self.rng.random((n, p.dim)) * (p.upper - p.lower)
+
+    def result(self, algorithm: str, time_s: float) -> OptimizeResult:
+        """Freeze the run into an :class:`OptimizeResult`."""
+        if not math.isfinite(self.best_f) and self.evaluations == 0:
+            raise PlanningError(f"{algorithm} finished without evaluating a point")
+        f_true = self.problem.true_value(self.best_x) if self.problem.noisy else self.best_f
+        x = self.best_x.copy()
+        x.setflags(write=False)
+        hist = np.array(self._history, dtype=float).reshape(-1, 3)
+        hist.setflags(write=False)
+        return OptimizeResult(x_best=x, f_best=self.best_f, f_true=f_true, evaluations=self.evaluations,
+                              iterations=self.iterations, history=hist, algorithm=algorithm,
+                              problem=self.problem.name, time_s=time_s,
+                              stop_reason=self.stop_reason or "algorithm")
+
+
+# --------------------------------------------------------------------------- Optimizer
+class Optimizer:
+    """Base class: ``Optimizer(options).minimize(problem, termination, seed)``.
+
+    Subclasses set :attr:`name`, :attr:`Options` (a frozen dataclass) and implement
+    ``_run(run: Run) -> None``, which loops until ``run.done()``.
+    """
+
+    name: ClassVar[str] = "optimizer"
+    Options: ClassVar[type] = type(None)
+
+    def __init__(self, options: Any = None, **kwargs: Any) -> None:
+        if options is not None and isinstance(options, self.Options):
+            if kwargs:
+                from dmeda_ctrl.options import replace
+                options = replace(options, **kwargs)
+            self.options = options
+        else:
+            if options is not None and not isinstance(options, Mapping):
+                raise ConfigError(f"{self.name} options must be a mapping or {self.Options.__name__}")
+            self.options = from_mapping(self.Options, options, where=f"{self.name} options", **kwargs)
+
+    def minimize(self, problem: Problem, termination: Termination | int,
+                 seed: int | np.random.Generator | None = None) -> OptimizeResult:
+        """Minimise *problem* until *termination* (an int means ``max_evaluations``).
+
+        Parameters
+        ----------
+        problem : Problem
+        termination : Termination or int
+        seed : int, Generator or None
+            One seed -> one Generator used for the algorithm and the noise.
+        """
+        if isinstance(termination, (int, np.integer)) and not isinstance(termination, bool):
+            termination = Termination(max_evaluations=int(termination))
+        if not isinstance(termination, Termination):
+            raise ConfigError("termination must be a Termination or an evaluation budget")
+        if not isinstance(problem, Problem):
+            raise ConfigError("problem must be a Problem (see problems.problem / custom_problem)")
+        run = Run(problem, termination, as_generator(seed))
+        t0 = time.perf_counter()
+        self._run(run)
+        if run.evaluations == 0:
+            raise PlanningError(f"{self.name} did not evaluate any point")
+        run.done()
+        return run.result(self.name, time.perf_counter() - t0)
+
+    def _run(self, run: Run) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+#: name -> Optimizer subclass (filled by :func:`register` in the algorithm modules).
+OPTIMIZERS: dict[str, type[Optimizer]] = {}
+#: alternative names accepted by :func:`optimizer`.
+ALIASES: dict[str, str] = {"iaco": "acor", "aco-r": "acor", "demmaco": "de-mmaco", "psoga": "pso-ga",
+                           "cma": "cma-es", "cmaes": "cma-es", "de": "scipy-de", "pso-rrt": "pso"}
+
+
+def register(cls: type[Optimizer]) -> type[Optimizer]:
+    """Class decorator adding *cls* to :data:`OPTIMIZERS` under ``cls.name``."""
+    OPTIMIZERS[cls.name] = cls
+    return cls
+
+
+def _load_all() -> None:
+    from . import acor, anchors, demmaco, ga, pso, psoga  # noqa: F401 - registration side effect
+
+
+def optimizer(name: str, options: Mapping[str, Any] | None = None, **kwargs: Any) -> Optimizer:
+    """Build optimiser *name* with *options* (unknown names/options -> ConfigError).
+
+    Names: ``de-mmaco``, ``acor`` (alias ``iaco``), ``pso``, ``ga``, ``pso-ga``,
+    ``scipy-de``, ``cma-es``, ``random-search``.
+    """
+    _load_all()
+    key = str(name).strip().lower().replace("_", "-")
+    key = ALIASES.get(key, key)
+    if key not in OPTIMIZERS:
+        valid = sorted(set(OPTIMIZERS) | set(ALIASES))
+        close = difflib.get_close_matches(key, valid, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ConfigError(f"unknown algorithm {name!r}{hint} valid names: {', '.join(valid)}")
+    return OPTIMIZERS[key](options, **kwargs)
+
+
+def minimize(fn: Callable[..., Any], lower, upper, algorithm: str = "de-mmaco",
+             max_evaluations: int = 10_000, seed: int | np.random.Generator | None = None,
+             vectorized: bool = False, options: Mapping[str, Any] | None = None,
+             **term: Any) -> OptimizeResult:
+    """Minimise a plain Python objective over a box (convenience for gain tuning).
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(x) -> float`` on one vector, or ``fn(X) -> (N,)`` if *vectorized*.
+    lower, upper : array_like
+        Bounds.
+    algorithm : str
+        Any name accepted by :func:`optimizer`.
+    max_evaluations : int
+        Budget.
+    seed : int or Generator
+    options : mapping
+        Algorithm options.
+    **term
+        Further :class:`Termination` fields (``target``, ``stagnation``, ...).
+    """
+    prob = custom_problem(fn, lower, upper, vectorized=vectorized)
+    t = from_mapping(Termination, term, where="termination", max_evaluations=max_evaluations)
+    return optimizer(algorithm, options).minimize(prob, t, seed)
+
+
+@register
+class RandomSearch(Optimizer):
+    """Uniform random search (the null baseline for property tests)."""
+
+    @dataclass(frozen=True)
+    class Options:
+        """``batch``: points per iteration."""
+
+        batch: int = 50
+
+        def __post_init__(self) -> None:
+            require_int("batch", self.batch)
+
+    name = "random-search"
+
+    def _run(self, run: Run) -> None:
+        while not run.done():
+            run.evaluate(run.uniform(run.batch(self.options.batch)))
+            run.next_iteration()
