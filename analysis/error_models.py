@@ -155,17 +155,22 @@ class ErrorLoop:
     v_ref: float
     omega_ref: float
     heading: float
+    open_f: ca.Function | None = None
+    input_matrix: np.ndarray | None = None
+    outer_loop: bool = True
     state_names: tuple[str, ...] = TRACKING_STATE_NAMES
 
 
 def tracking_error_loop(config: Config | None = None, v_ref: float = 0.5, omega_ref: float = 0.0,
                         heading: float = 0.0, eso: ESOGains | None = None,
-                        controller: str = "dme-da") -> ErrorLoop:
+                        controller: str = "dme-da", outer_loop: bool = True) -> ErrorLoop:
     """Assemble plant + Kanayama law + velocity controller + ESO in error coordinates.
 
     The ESO is fed the nominal control acceleration M̄⁻¹B̄τ of the commanded torque and
     the measured velocities; the velocity controller gets V̇_c from the exact kinematic
-    rate (as in the closed loop of :mod:`dmeda_ctrl.models.closed_loop`). Actuator
+    rate (as in the closed loop of :mod:`dmeda_ctrl.models.closed_loop`). With
+    ``outer_loop=False`` the kinematic law is replaced by the constant command
+    V_c = (v_r, ω_r) (the velocity loops alone; the error states then only integrate). Actuator
     delay, saturation and measurement noise are off (they are not smooth/LTI).
     """
     from dmeda_ctrl.models.eso import eso_model
@@ -189,22 +194,35 @@ def tracking_error_loop(config: Config | None = None, v_ref: float = 0.5, omega_
 
     x = ca.SX.sym("x", 9)
     w = ca.SX.sym("w", 5)
+    tau_p = ca.SX.sym("tau_p", 2)
     e, vel, z = x[0:3], x[3:5], x[5:9]
     q = _pose_from_errors(e, ref)
-    vc = kin.f(q, ref)
-    dvc = kin.rate(q, vel, ref)
-    tau = ctrl.function(ca.SX(0, 1), vel, vc, dvc, z, ca.DM(ctrl.p0))[0]
-    acc_nominal = plant.control_acc(tau, p)
-    xdot_plant = plant.f(ca.vertcat(q, vel), tau, p, w)
-    qdot = xdot_plant[0:3]
-    edot = _error_rate_function(kin.errors)(q, ref, qdot)
-    zdot = obs.f(z, vel, acc_nominal)
-    f = ca.Function("tracking_error", [x, w], [ca.vertcat(edot, xdot_plant[3:5], zdot)],
-                    ["x", "w"], ["xdot"])
+    if outer_loop:
+        vc = kin.f(q, ref)
+        dvc = kin.rate(q, vel, ref)
+    else:  # velocity loop alone: constant command V_c = (v_r, omega_r)
+        vc = ca.vertcat(v_ref, omega_ref)
+        dvc = ca.DM.zeros(2)
+    tau_c = ctrl.function(ca.SX(0, 1), vel, vc, dvc, z, ca.DM(ctrl.p0))[0]
+    zdot = obs.f(z, vel, plant.control_acc(tau_c, p))  # the ESO sees the commanded torque
+
+    def rhs(tau):
+        xdot_plant = plant.f(ca.vertcat(q, vel), tau, p, w)
+        edot = _error_rate_function(kin.errors)(q, ref, xdot_plant[0:3])
+        return ca.vertcat(edot, xdot_plant[3:5], zdot)
+
+    f = ca.Function("tracking_error", [x, w], [rhs(tau_c)], ["x", "w"], ["xdot"])
+    open_f = ca.Function("tracking_error_open", [x, tau_p, w], [rhs(tau_p), tau_c],
+                         ["x", "tau_p", "w"], ["xdot", "tau_c"])
+    acc = plant.control_acc
+    tau0 = ca.SX.sym("tau", 2)
+    macc = np.asarray(ca.densify(ca.Function("m", [tau0], [ca.jacobian(acc(tau0, p), tau0)])(ca.DM.zeros(2))),
+                      dtype=float)
     xt = np.asarray(plant.disturbance(ca.vertcat(0.0, 0.0, heading, v_ref, omega_ref), p, ca.DM.zeros(5)),
                     dtype=float).ravel()
     x0 = np.array([0.0, 0.0, 0.0, v_ref, omega_ref, v_ref, omega_ref, xt[0], xt[1]])
-    return ErrorLoop(f=f, x0=x0, config=config, v_ref=v_ref, omega_ref=omega_ref, heading=heading)
+    return ErrorLoop(f=f, x0=x0, config=config, v_ref=v_ref, omega_ref=omega_ref, heading=heading,
+                     open_f=open_f, input_matrix=macc, outer_loop=outer_loop)
 
 
 def tracking_error_model(config: Config | None = None, v_ref: float = 0.5, omega_ref: float = 0.0,

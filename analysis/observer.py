@@ -202,6 +202,21 @@ def analytic_disturbance_bandwidth(beta1: float, beta2: float, dbdrop: float | N
     return wn * math.sqrt(a + math.sqrt(a * a + c))
 
 
+def _expm2_apply(A: np.ndarray, tau: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """exp(A τ) x for a 2×2 A and many τ at once (Cayley–Hamilton; repeated poles included).
+
+    With s = tr A / 2, q = √(s² − det A): exp(Aτ) = f1 I + f2 (A − sI), f1 = (e^{(s+q)τ} +
+    e^{(s−q)τ})/2, f2 = (e^{(s+q)τ} − e^{(s−q)τ})/(2q) → τ e^{sτ} as q → 0.
+    """
+    s = 0.5 * np.trace(A)
+    q = np.sqrt(complex(s * s - np.linalg.det(A)))
+    ep, em = np.exp((s + q) * tau), np.exp((s - q) * tau)
+    f1 = 0.5 * (ep + em)
+    f2 = 0.5 * (ep - em) / q if abs(q) > 1e-9 * max(1.0, abs(s)) else tau * np.exp(s * tau)
+    Ax = (A - s * np.eye(2)) @ x
+    return np.real(f1[:, None] * x[None, :] + f2[:, None] * Ax[None, :])
+
+
 def square_wave_error_linear(beta1: float, beta2: float,
                              spec: SquareWaveSpec | None = None) -> SquareWaveError:
     """Exact estimation error of the linear ESO for the square-wave disturbance.
@@ -222,8 +237,7 @@ def square_wave_error_linear(beta1: float, beta2: float,
         state = state + np.array([0.0, prev - level])  # e2 jumps by −(jump height)
         prev = level
         tau = np.arange(0.0, t1 - t0, spec.dt)
-        phi = scipy.linalg.expm(A[None, :, :] * tau[:, None, None])
-        seg = phi @ state
+        seg = _expm2_apply(A, tau, state)
         ts.append(t0 + tau)
         es.append(seg[:, 1])
         state = scipy.linalg.expm(A * (t1 - t0)) @ state

@@ -1,0 +1,249 @@
+"""Frequency responses and the report's figures (matplotlib, Agg; no pyplot state).
+
+Every plotting helper returns a :class:`matplotlib.figure.Figure` built with the
+object-oriented API (no global pyplot figures), so it is safe in threads, tests and
+headless runs; :func:`figure_png` turns one into PNG bytes (for files or the embedded
+base64 images of the HTML report).
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from dmeda_ctrl.errors import AnalysisError
+
+__all__ = [
+    "FrequencyResponse",
+    "frequency_response",
+    "default_grid",
+    "bode_figure",
+    "nyquist_figure",
+    "pole_map_figure",
+    "sensitivity_figure",
+    "sweep_figure",
+    "figure_png",
+    "figure_base64",
+]
+
+
+def default_grid(lo: float = 1e-2, hi: float = 1e4, n: int = 1000) -> np.ndarray:
+    """Log-spaced frequency grid [rad/s]."""
+    if not (0 < lo < hi) or n < 2:
+        raise AnalysisError(f"invalid frequency grid lo={lo}, hi={hi}, n={n}")
+    return np.logspace(math.log10(lo), math.log10(hi), int(n))
+
+
+@dataclass(frozen=True)
+class FrequencyResponse:
+    """G(jω) of a SISO system on a grid.
+
+    Attributes
+    ----------
+    omega : numpy.ndarray
+        Frequencies [rad/s].
+    response : numpy.ndarray
+        Complex G(jω).
+    """
+
+    omega: np.ndarray
+    response: np.ndarray
+
+    @property
+    def magnitude(self) -> np.ndarray:
+        """|G(jω)|."""
+        return np.abs(self.response)
+
+    @property
+    def magnitude_db(self) -> np.ndarray:
+        """20 log10 |G(jω)| [dB]."""
+        return 20.0 * np.log10(np.maximum(self.magnitude, 1e-300))
+
+    @property
+    def phase_deg(self) -> np.ndarray:
+        """Unwrapped phase [deg]."""
+        return np.degrees(np.unwrap(np.angle(self.response)))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-dict form."""
+        return {"omega": self.omega, "magnitude_db": self.magnitude_db, "phase_deg": self.phase_deg}
+
+
+def frequency_response(sys: Any, omega: Sequence[float] | None = None) -> FrequencyResponse:
+    """Evaluate a SISO python-control system on *omega* (default :func:`default_grid`)."""
+    w = default_grid() if omega is None else np.asarray(omega, dtype=float).ravel()
+    if w.size == 0 or np.any(w <= 0) or not np.all(np.isfinite(w)):
+        raise AnalysisError("frequencies must be finite and > 0")
+    if getattr(sys, "ninputs", 1) != 1 or getattr(sys, "noutputs", 1) != 1:
+        raise AnalysisError("frequency_response is SISO; select one input/output first")
+    return FrequencyResponse(omega=w, response=np.asarray(sys(1j * w), dtype=complex).ravel())
+
+
+def _new(figsize=(8.0, 5.0), rows=1, cols=1, **kw):
+    fig = Figure(figsize=figsize, dpi=100, layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False, **kw)
+    return fig, axes
+
+
+def bode_figure(systems: Mapping[str, Any], omega: Sequence[float] | None = None, title: str = "Bode diagram",
+                margins: Mapping[str, Mapping[str, float]] | None = None) -> Figure:
+    """Bode magnitude/phase of several SISO systems (``label -> system``).
+
+    ``margins`` (``label -> {"gain_crossover_rad_s", "phase_margin_deg"}``) marks the
+    gain crossover and the phase margin.
+    """
+    fig, ax = _new((8.0, 6.0), 2, 1, sharex=True)
+    for label, sys in systems.items():
+        fr = frequency_response(sys, omega)
+        line, = ax[0, 0].semilogx(fr.omega, fr.magnitude_db, label=label)
+        ax[1, 0].semilogx(fr.omega, fr.phase_deg, color=line.get_color())
+        m = (margins or {}).get(label)
+        if m and np.isfinite(m.get("gain_crossover_rad_s", np.nan)):
+            wc = m["gain_crossover_rad_s"]
+            ax[0, 0].axvline(wc, color=line.get_color(), ls=":", lw=1)
+            ax[1, 0].axvline(wc, color=line.get_color(), ls=":", lw=1)
+            ax[1, 0].annotate(f"PM {m['phase_margin_deg']:.1f}° @ {wc:.3g} rad/s", (wc, -180 + m["phase_margin_deg"]),
+                              textcoords="offset points", xytext=(5, 5), fontsize=8, color=line.get_color())
+    ax[0, 0].axhline(0.0, color="k", lw=0.6)
+    ax[1, 0].axhline(-180.0, color="k", lw=0.6)
+    ax[0, 0].set_ylabel("magnitude [dB]")
+    ax[1, 0].set_ylabel("phase [deg]")
+    ax[1, 0].set_xlabel("frequency [rad/s]")
+    ax[0, 0].legend(fontsize=8)
+    for a in ax[:, 0]:
+        a.grid(True, which="both", alpha=0.3)
+    fig.suptitle(title)
+    return fig
+
+
+def nyquist_figure(systems: Mapping[str, Any], omega: Sequence[float] | None = None,
+                   title: str = "Nyquist diagram", radius: float = 4.0) -> Figure:
+    """Nyquist curves L(jω), ω ∈ ±grid, zoomed to |L| ≤ *radius* around the critical point −1.
+
+    Loops with integrators leave the window at low frequency (|L| → ∞); the part that
+    decides the margins (near −1) is what is shown.  The unit circle and the circle of
+    radius 1/Ms around −1 are the usual guides.
+    """
+    fig, axes = _new((6.5, 6.0))
+    ax = axes[0, 0]
+    th = np.linspace(0, 2 * np.pi, 400)
+    ax.plot(np.cos(th), np.sin(th), color="0.7", lw=0.8, label="unit circle")
+    for label, sys in systems.items():
+        fr = frequency_response(sys, omega if omega is not None else default_grid(1e-3, 1e5, 4000))
+        g = fr.response.copy()
+        g[np.abs(g) > radius] = np.nan
+        line, = ax.plot(g.real, g.imag, label=label)
+        ax.plot(g.real, -g.imag, color=line.get_color(), ls="--", lw=0.8)
+        dist = np.nanmin(np.abs(fr.response + 1.0))
+        ax.plot(-1 + dist * np.cos(th), dist * np.sin(th), color=line.get_color(), ls=":", lw=0.8)
+    ax.plot([-1], [0], "r+", ms=12, mew=2, label="−1")
+    ax.set_xlim(-radius, radius)
+    ax.set_ylim(-radius, radius)
+    ax.set_aspect("equal")
+    ax.set_xlabel("Re L(jω)")
+    ax.set_ylabel("Im L(jω)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    ax.set_title(title)
+    return fig
+
+
+def pole_map_figure(groups: Mapping[str, Sequence[complex]], title: str = "Pole map",
+                    zeros: Mapping[str, Sequence[complex]] | None = None) -> Figure:
+    """Poles (×) and zeros (○) in the complex plane, real axis symmetric-log scaled.
+
+    The closed loop spans −0.2 … −400 rad/s, so a linear axis would hide the slow poles
+    that matter; the symlog axis is linear in [−1, 1].
+    """
+    fig, axes = _new((8.0, 4.8))
+    ax = axes[0, 0]
+    markers = ["x", "+", "1", "2", "3", "4"]
+    for k, (label, poles) in enumerate(groups.items()):
+        p = np.asarray(poles, dtype=complex)
+        ax.scatter(p.real, p.imag, marker=markers[k % len(markers)], s=70, label=label, linewidths=1.5)
+    for label, zs in (zeros or {}).items():
+        z = np.asarray(zs, dtype=complex)
+        ax.scatter(z.real, z.imag, marker="o", facecolors="none", edgecolors="k", s=50, label=label)
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set_xscale("symlog", linthresh=1.0)
+    ax.set_xlabel("Re s [rad/s] (symlog)")
+    ax.set_ylabel("Im s [rad/s]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+    return fig
+
+
+def sensitivity_figure(loops: Mapping[str, tuple[Any, Any]], omega: Sequence[float] | None = None,
+                       title: str = "Sensitivity S and complementary sensitivity T") -> Figure:
+    """|S(jω)| and |T(jω)| for each channel (``label -> (S, T)``), with the Ms peak marked."""
+    fig, axes = _new((8.0, 4.8))
+    ax = axes[0, 0]
+    for label, (S, T) in loops.items():
+        fs = frequency_response(S, omega)
+        ft = frequency_response(T, omega)
+        line, = ax.semilogx(fs.omega, fs.magnitude_db, label=f"|S| {label}")
+        ax.semilogx(ft.omega, ft.magnitude_db, color=line.get_color(), ls="--", label=f"|T| {label}")
+    ax.axhline(-3.0, color="0.5", lw=0.8, ls=":")
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_ylim(bottom=-60)
+    ax.set_xlabel("frequency [rad/s]")
+    ax.set_ylabel("magnitude [dB]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, ncol=2)
+    ax.set_title(title)
+    return fig
+
+
+def sweep_figure(x: Sequence[float], curves: Mapping[str, Mapping[str, Sequence[float]]],
+                 marks: Mapping[str, Mapping[str, float]] | None = None,
+                 xlabel: str = "ESO bandwidth ω_o [rad/s]", title: str = "Observer gain study") -> Figure:
+    """Grid of log-log panels: ``curves = {panel title: {label: y values}}`` over *x*.
+
+    ``marks = {label: {panel title: y, "x": x}}`` adds single points (e.g. the paper's gains).
+    """
+    n = len(curves)
+    cols = 2 if n > 1 else 1
+    rows = int(math.ceil(n / cols))
+    fig, axes = _new((9.0, 3.2 * rows), rows, cols)
+    xs = np.asarray(x, dtype=float)
+    for k, (panel, lines) in enumerate(curves.items()):
+        ax = axes[k // cols, k % cols]
+        for label, ys in lines.items():
+            y = np.asarray(ys, dtype=float)
+            ok = np.isfinite(y) & (y > 0)
+            ax.loglog(xs[ok], y[ok], marker=".", label=label)
+        for label, m in (marks or {}).items():
+            if panel in m and np.isfinite(m[panel]) and m[panel] > 0:
+                ax.loglog([m["x"]], [m[panel]], marker="*", ms=14, ls="none", label=label)
+        ax.set_title(panel, fontsize=10)
+        ax.set_xlabel(xlabel, fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    for k in range(n, rows * cols):
+        axes[k // cols, k % cols].set_visible(False)
+    fig.suptitle(title)
+    return fig
+
+
+def figure_png(fig: Figure, dpi: int = 110) -> bytes:
+    """PNG bytes of *fig* (Agg canvas)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()
+
+
+def figure_base64(fig: Figure, dpi: int = 110) -> str:
+    """``data:image/png;base64,...`` URI of *fig* for self-contained HTML."""
+    return "data:image/png;base64," + base64.b64encode(figure_png(fig, dpi)).decode("ascii")

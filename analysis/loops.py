@@ -1,0 +1,315 @@
+"""Loop-at-a-time analysis of the velocity loops, broken at the plant input.
+
+The linearised loop (:func:`~.error_models.tracking_error_loop`, cut at the plant input)
+is ẋ = A x + B τ_p, τ_c = C x: the plant is driven by τ_p, the velocity controller (with
+the ESO, which sees the *commanded* τ_c) produces τ_c; the loop closes with τ_p = τ_c.
+Breaking channel i with the other channel closed, τ_p = P_i τ_c + e_i w (P_i = I − e_i e_iᵀ),
+gives the SISO loop transfer function (negative-feedback convention)::
+
+    L_i(s) = −e_iᵀ C (sI − A − B P_i C)⁻¹ B e_i
+
+python-control's margins and bandwidth are SISO, hence one loop at a time.  Two cut
+coordinates are offered: ``"acceleration"`` (default) — the decoupled control
+accelerations a = M̄⁻¹B̄τ on the (v, ω) channels, the coordinates in which the ESO and
+the controller are designed — and ``"torque"`` — the physical wheel torques (τ_r, τ_l).
+
+For the DME-DA law with a linear ESO and no friction, the (v or ω) velocity loop is
+L(s) = (K_f s² + (K_f β1 + β2) s + K_f β2) / (s² (s + β1)) and the closed loop factors
+as (s + K_f)(s² + β1 s + β2) (separation): :func:`analytic_velocity_loop` gives it for
+cross-checks.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dmeda_ctrl.config import Config, ESOGains, default_config
+from dmeda_ctrl.errors import AnalysisError
+
+from .error_models import tracking_error_loop
+from .linearise import linearise
+from .stability import StabilityResult, stability
+
+__all__ = ["ChannelLoop", "LoopAnalysis", "loop_analysis", "analytic_velocity_loop", "peak_gain",
+           "delay_margin"]
+
+#: Frequencies below this [rad/s] count as static gain in the margin computation: the
+#: ESO's integral action makes L ~ K/s² at low frequency (phase → −180° as ω → 0), which
+#: would otherwise be reported as a spurious phase crossover at ω ≈ 0.
+_EPSW = 1e-3
+
+_CHANNELS = {"acceleration": ("v", "omega"), "torque": ("tau_r", "tau_l")}
+
+
+def analytic_velocity_loop(kf: float, beta1: float, beta2: float):
+    """Closed-form L(s) of one DME-DA velocity channel (no friction) as control.TransferFunction."""
+    import control
+
+    return control.tf([kf, kf * beta1 + beta2, kf * beta2], [1.0, beta1, 0.0, 0.0], name="L")
+
+
+def peak_gain(sys, omega: np.ndarray) -> tuple[float, float]:
+    """Peak of |G(jω)| over the grid, refined by a local search; returns (peak, frequency)."""
+    from scipy.optimize import minimize_scalar
+
+    mag = np.abs(sys(1j * omega)).ravel()
+    k = int(np.argmax(mag))
+    lo, hi = omega[max(k - 1, 0)], omega[min(k + 1, omega.size - 1)]
+    if hi > lo:
+        res = minimize_scalar(lambda lw: -abs(complex(np.squeeze(sys(1j * 10 ** lw)))),
+                              bounds=(math.log10(lo), math.log10(hi)), method="bounded",
+                              options={"xatol": 1e-10})
+        if -res.fun > mag[k]:
+            return float(-res.fun), float(10 ** res.x)
+    return float(mag[k]), float(omega[k])
+
+
+def delay_margin(loop) -> float:
+    """Smallest extra loop delay [s] that destabilises the loop: min over gain crossovers of PM/ω_gc."""
+    import control
+
+    _gm, pm, _sm, _wpc, wgc, _wms = control.stability_margins(loop, returnall=True, epsw=_EPSW)
+    best = math.inf
+    for p, w in zip(np.atleast_1d(pm), np.atleast_1d(wgc)):
+        if np.isfinite(p) and np.isfinite(w) and w > 0:
+            best = min(best, math.radians(p % 360.0) / w)
+    return best
+
+
+def _reduce(sys, tol: float = 1e-9):
+    """Remove uncontrollable/unobservable states (Kalman decomposition by SVD; no slycot).
+
+    The cut loops of decoupled channels carry the other channel's states as hidden modes;
+    they do not change L(jω) but would clutter the pole maps and the margin computation.
+    """
+    import control
+
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    n = A.shape[0]
+    if n == 0:
+        return sys
+
+    def krylov_basis(A_, B_):
+        K = [B_]
+        for _ in range(A_.shape[0] - 1):
+            K.append(A_ @ K[-1])
+        M = np.hstack(K)
+        scale = np.linalg.norm(M, axis=0, keepdims=True)
+        M = M / np.where(scale > 0, scale, 1.0)
+        U, s, _ = np.linalg.svd(M, full_matrices=True)
+        r = int(np.sum(s > tol * max(s.max(initial=0.0), 1.0)))
+        return U[:, :r]
+
+    Vc = krylov_basis(A, B)                       # controllable subspace
+    Ac, Bc, Cc = Vc.T @ A @ Vc, Vc.T @ B, C @ Vc
+    Vo = krylov_basis(Ac.T, Cc.T)                 # observable part of it
+    Ar, Br, Cr = Vo.T @ Ac @ Vo, Vo.T @ Bc, Cc @ Vo
+    return control.ss(Ar, Br, Cr, D, inputs=sys.input_labels, outputs=sys.output_labels, name=sys.name)
+
+
+def _crossing_bandwidth(sys, omega: np.ndarray, level: float, rising: bool) -> float:
+    mag = np.abs(sys(1j * omega)).ravel()
+    idx = np.nonzero(mag >= level)[0] if rising else np.nonzero(mag < level)[0]
+    if idx.size == 0 or idx[0] == 0:
+        return math.nan
+    k = idx[0]
+    lm0, lm1 = math.log(mag[k - 1]), math.log(mag[k])
+    lw0, lw1 = math.log(omega[k - 1]), math.log(omega[k])
+    frac = (math.log(level) - lm0) / (lm1 - lm0) if lm1 != lm0 else 0.0
+    return float(math.exp(lw0 + frac * (lw1 - lw0)))
+
+
+@dataclass(frozen=True)
+class ChannelLoop:
+    """One broken loop: L, margins, sensitivity peaks and bandwidths.
+
+    Attributes
+    ----------
+    channel : str
+        ``"v"``/``"omega"`` (acceleration cut) or ``"tau_r"``/``"tau_l"`` (torque cut).
+    L, S, T : control.StateSpace
+        Loop transfer function, sensitivity 1/(1+L), complementary sensitivity L/(1+L).
+    gain_margin : float
+        Gain margin (factor; inf if the phase never crosses −180° above 1e-3 rad/s). A
+        value below 1 is a gain-*reduction* margin (conditionally stable loop: lowering
+        the gain by that factor destabilises it).
+    phase_margin_deg : float
+        Phase margin [deg].
+    stability_margin : float
+        Minimum distance of L(jω) to −1, computed as 1/Ms.
+    gain_crossover_rad_s, phase_crossover_rad_s : float
+        Crossover frequencies (NaN if absent).
+    delay_margin_s : float
+        Extra pure delay the loop tolerates [s].
+    Ms, Mt : float
+        Peaks of |S| and |T|; ``Ms_frequency``, ``Mt_frequency`` where they occur.
+    sensitivity_bandwidth_rad_s : float
+        First frequency where |S| reaches 1/√2 from below (disturbance attenuation band).
+    bandwidth_rad_s : float
+        −3 dB bandwidth of T (``control.bandwidth``).
+    """
+
+    channel: str
+    L: Any
+    S: Any
+    T: Any
+    gain_margin: float
+    phase_margin_deg: float
+    stability_margin: float
+    gain_crossover_rad_s: float
+    phase_crossover_rad_s: float
+    delay_margin_s: float
+    Ms: float
+    Ms_frequency: float
+    Mt: float
+    Mt_frequency: float
+    sensitivity_bandwidth_rad_s: float
+    bandwidth_rad_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """Numbers of this loop (no transfer functions)."""
+        gm = self.gain_margin
+        return {"channel": self.channel, "gain_margin": gm,
+                "gain_margin_db": 20 * math.log10(gm) if np.isfinite(gm) and gm > 0 else None,
+                "phase_margin_deg": self.phase_margin_deg, "stability_margin": self.stability_margin,
+                "gain_crossover_rad_s": self.gain_crossover_rad_s,
+                "phase_crossover_rad_s": self.phase_crossover_rad_s,
+                "delay_margin_s": self.delay_margin_s, "Ms": self.Ms, "Ms_frequency_rad_s": self.Ms_frequency,
+                "Mt": self.Mt, "Mt_frequency_rad_s": self.Mt_frequency,
+                "sensitivity_bandwidth_rad_s": self.sensitivity_bandwidth_rad_s,
+                "bandwidth_rad_s": self.bandwidth_rad_s}
+
+
+@dataclass(frozen=True)
+class LoopAnalysis:
+    """Loop-at-a-time analysis of the (velocity or full tracking) loop.
+
+    Attributes
+    ----------
+    channels : tuple of ChannelLoop
+        One per cut channel.
+    closed_loop : StabilityResult
+        Eigenvalue analysis of the unbroken loop.
+    coordinates : str
+        ``"acceleration"`` or ``"torque"``.
+    outer_loop : bool
+        True if the kinematic (position) loop is closed while the velocity loop is cut.
+    eso : ESOGains
+        Observer gains used.
+    v_ref, omega_ref : float
+        Operating point.
+    """
+
+    channels: tuple[ChannelLoop, ...]
+    closed_loop: StabilityResult
+    coordinates: str
+    outer_loop: bool
+    eso: ESOGains
+    v_ref: float
+    omega_ref: float
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def stable(self) -> bool:
+        """Verdict of the closed loop."""
+        return self.closed_loop.stable
+
+    def channel(self, name: str) -> ChannelLoop:
+        """The loop of one channel by name."""
+        for c in self.channels:
+            if c.channel == name:
+                return c
+        raise AnalysisError(f"no channel {name!r}; channels are {[c.channel for c in self.channels]}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form used by ``dmeda analyse loop``."""
+        return {"stable": self.stable, "verdict": self.closed_loop.verdict,
+                "closed_loop_poles": [[float(p.real), float(p.imag)] for p in self.closed_loop.eigenvalues],
+                "coordinates": self.coordinates, "outer_loop": self.outer_loop,
+                "eso": {"beta1": self.eso.beta1, "beta2": self.eso.beta2, "alpha": self.eso.alpha,
+                        "delta": self.eso.delta},
+                "v_ref": self.v_ref, "omega_ref": self.omega_ref,
+                "channels": {c.channel: c.to_dict() for c in self.channels}, "notes": list(self.notes)}
+
+
+def _channel_loop(name: str, A, B, C, i: int, omega: np.ndarray) -> ChannelLoop:
+    import control
+
+    n = B.shape[1]
+    e = np.zeros((n, 1))
+    e[i, 0] = 1.0
+    P = np.eye(n) - e @ e.T
+    L = control.ss(A + B @ P @ C, B @ e, -(e.T @ C), np.zeros((1, 1)), inputs=[f"w_{name}"],
+                   outputs=[f"L_{name}"], name=f"L_{name}")
+    L = _reduce(L)
+    S = control.feedback(control.ss([], [], [], [[1.0]]), L)
+    T = control.feedback(L, 1)
+    gm, pm, _sm, wpc, wgc, _ = control.stability_margins(L, epsw=_EPSW)
+    ms, wms = peak_gain(S, omega)
+    mt, wmt = peak_gain(T, omega)
+    try:
+        bw = float(control.bandwidth(T))
+    except (ValueError, control.ControlMIMONotImplemented):  # pragma: no cover - defensive
+        bw = math.nan
+    return ChannelLoop(channel=name, L=L, S=S, T=T, gain_margin=float(gm), phase_margin_deg=float(pm),
+                       stability_margin=1.0 / ms, gain_crossover_rad_s=float(wgc),
+                       phase_crossover_rad_s=float(wpc), delay_margin_s=delay_margin(L),
+                       Ms=ms, Ms_frequency=wms, Mt=mt, Mt_frequency=wmt,
+                       sensitivity_bandwidth_rad_s=_crossing_bandwidth(S, omega, 1 / math.sqrt(2), True),
+                       bandwidth_rad_s=bw)
+
+
+def loop_analysis(config: Config | None = None, v_ref: float = 0.5, omega_ref: float = 0.0,
+                  heading: float = 0.0, eso: ESOGains | None = None, outer_loop: bool = False,
+                  coordinates: str = "acceleration", omega: np.ndarray | None = None) -> LoopAnalysis:
+    """Break the velocity loops at the plant input, one channel at a time.
+
+    Parameters
+    ----------
+    config : Config, optional
+        Robot, gains (K_f from ``config.dynamic``); default configuration if omitted.
+    v_ref, omega_ref, heading : float
+        Operating point (straight line by default).
+    eso : ESOGains, optional
+        Observer gains (default ``config.eso``).
+    outer_loop : bool
+        Keep the kinematic loop closed (full tracking loop) while cutting; default: the
+        velocity loops alone with the pose frozen.
+    coordinates : {"acceleration", "torque"}
+        Where to cut (see module notes).
+    omega : array, optional
+        Frequency grid [rad/s] for the peaks (default 1e-3 ... 1e5, 3000 points).
+    """
+    if coordinates not in _CHANNELS:
+        raise AnalysisError(f"coordinates must be one of {sorted(_CHANNELS)}, got {coordinates!r}")
+    config = config or default_config()
+    gains = eso or config.eso
+    loop = tracking_error_loop(config, v_ref, omega_ref, heading, gains, outer_loop=outer_loop)
+    lin = linearise(loop.open_f, {"x": loop.x0, "tau_p": np.zeros(2), "w": np.zeros(5)}, states="x",
+                    inputs=("tau_p",), outputs="tau_c", state_names=loop.state_names)
+    A, B, C = np.array(lin.A), np.array(lin.B), np.array(lin.C)
+    if np.abs(lin.D).max(initial=0.0) > 0:
+        raise AnalysisError("controller output depends directly on the plant input; cannot cut there")
+    keep = np.arange(9) if outer_loop else np.arange(3, 9)  # pose frozen: drop the error states
+    A, B, C = A[np.ix_(keep, keep)], B[keep, :], C[:, keep]
+    if coordinates == "acceleration":
+        M = loop.input_matrix
+        B = B @ np.linalg.inv(M)
+        C = M @ C
+    omega = np.logspace(-3, 5, 3000) if omega is None else np.asarray(omega, dtype=float)
+    chans = tuple(_channel_loop(name, A, B, C, i, omega) for i, name in enumerate(_CHANNELS[coordinates]))
+    closed = stability(A + B @ C)
+    names = tuple(loop.state_names[k] for k in keep)
+    closed = StabilityResult(**{**closed.__dict__, "state_names": names})
+    notes = []
+    fr = config.robot.friction[2]
+    if fr > 0 and abs(omega_ref) < config.robot.friction_smoothing:
+        notes.append(f"at omega = {omega_ref:g} the smoothed yaw friction linearises to a viscous term "
+                     f"F_theta/(I v_s) = {fr / (config.robot.inertia * config.robot.friction_smoothing):.4g} 1/s "
+                     f"(valid only for |omega| < v_s = {config.robot.friction_smoothing:g} rad/s)")
+    return LoopAnalysis(channels=chans, closed_loop=closed, coordinates=coordinates, outer_loop=outer_loop,
+                        eso=gains, v_ref=float(v_ref), omega_ref=float(omega_ref), notes=tuple(notes))

@@ -1,0 +1,72 @@
+"""Time-domain side of the observer study: the square-wave test on the nonlinear closed loop.
+
+DESIGN.md §8 / Fig. 10: straight-line tracking with the paper's constant disturbance plus
+an added ±10 m/s² square wave (period 100 s) on the v channel, 300 s; the error is
+|z2 − x_t| on the v channel, its maximum taken outside a 2 s window after each edge.
+This runs the toolbox's closed loop (:mod:`dmeda_ctrl.models.closed_loop`) with the
+linear or the ``fal`` ESO, so it covers what the linear study cannot: friction, the
+coupling through the heading, and the ``fal`` nonlinearity.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from dmeda_ctrl.config import Config, ESOGains, default_config
+from dmeda_ctrl.errors import AnalysisError
+
+from .observer import SquareWaveError
+
+__all__ = ["simulated_square_wave_error", "simulated_sweep"]
+
+
+def simulated_square_wave_error(gains: ESOGains | None = None, config: Config | None = None,
+                                duration: float = 300.0, dt: float = 1e-3,
+                                method: str = "rk4") -> tuple[SquareWaveError, Any]:
+    """Run the Fig. 10 square-wave scenario and measure the v-channel estimation error.
+
+    Parameters
+    ----------
+    gains : ESOGains, optional
+        Observer gains (default ``config.eso``); ``alpha < 1`` runs the ``fal`` ESO.
+    config : Config, optional
+        Robot and controller configuration.
+    duration, dt, method
+        Simulation settings (:func:`dmeda_ctrl.models.simulate.simulate`).
+
+    Returns
+    -------
+    (SquareWaveError, SimulationResult)
+    """
+    from dmeda_ctrl.models.closed_loop import closed_loop
+    from dmeda_ctrl.models.simulate import simulate
+
+    config = config or default_config()
+    if gains is not None:
+        if not isinstance(gains, ESOGains):
+            raise AnalysisError(f"gains must be ESOGains, got {type(gains).__name__}")
+        config = dataclasses.replace(config, eso=gains)
+    loop = closed_loop(config, reference="line", disturbance_spec="square")
+    res = simulate(loop, duration, dt=dt, method=method)
+    m = res.metrics
+    err = res.z2[:, 0] - res.xt[:, 0]
+    label = f"simulation ({method}, dt={dt:g} s, {duration:g} s, " + \
+            ("linear ESO)" if config.eso.is_linear else f"fal alpha={config.eso.alpha:g} delta={config.eso.delta:g})")
+    out = SquareWaveError(max_outside_windows=float(m.disturbance_estimate_error_max),
+                          rms=float(np.sqrt(np.mean(err * err))), max_error=float(np.abs(err).max()),
+                          source=label)
+    return out, res
+
+
+def simulated_sweep(bandwidths: Sequence[float], config: Config | None = None, duration: float = 300.0,
+                    dt: float = 1e-3, alpha: float = 1.0, delta: float = 0.01) -> list[SquareWaveError]:
+    """:func:`simulated_square_wave_error` for β1 = 2ω_o, β2 = ω_o² over *bandwidths*."""
+    values = np.asarray(bandwidths, dtype=float).ravel()
+    if values.size == 0:
+        raise AnalysisError("empty sweep of bandwidth")
+    return [simulated_square_wave_error(ESOGains.from_bandwidth(float(w), alpha=alpha, delta=delta),
+                                        config, duration, dt)[0] for w in values]
