@@ -108,7 +108,8 @@ class FixedStepSimulator:
 
 
 def fixed_step_simulator(loop: ClosedLoop, dt: float = 1e-3, delay_method: str = "shift",
-                         compile: bool = True, steps_per_chunk: int | None = None) -> FixedStepSimulator:
+                         compile: bool = True, steps_per_chunk: int | None = None,
+                         cache_directory: str | Path | None = None) -> FixedStepSimulator:
     """Build (and compile) the chunked RK4 integrator of *loop*.
 
     Parameters
@@ -122,6 +123,8 @@ def fixed_step_simulator(loop: ClosedLoop, dt: float = 1e-3, delay_method: str =
         Compile to native code (default) or run in the CasADi VM.
     steps_per_chunk : int, optional
         Steps per compiled chunk (default: bounded by the stored-state memory, ≤ 10 000).
+    cache_directory : path-like, optional
+        Folder of the compiled libraries (default :func:`~.compiled.cache_dir`).
     """
     if delay_method not in _DELAY_METHODS:
         raise ModelError(f"delay_method must be one of {', '.join(_DELAY_METHODS)}, got {delay_method!r}")
@@ -140,9 +143,9 @@ def fixed_step_simulator(loop: ClosedLoop, dt: float = 1e-3, delay_method: str =
                         ["x0", "t", "p", "noise"], ["X"])
     seconds, compiled = 0.0, False
     if compile:
-        res = compile_function(chunk)
+        res = compile_function(chunk, directory=cache_directory)
         chunk, compiled, seconds = res.function, res.compiled, res.seconds
-    outputs = output_function(loop, m, compile=compile)
+    outputs = output_function(loop, m, compile=compile, cache_directory=cache_directory)
     return FixedStepSimulator(chunk=chunk, step=step, outputs=outputs, dt=float(dt), steps_per_chunk=m,
                               n_shift=n_shift, compiled=compiled, compile_seconds=seconds)
 
@@ -328,10 +331,11 @@ def _run_cvodes(loop: ClosedLoop, x0: np.ndarray, p: np.ndarray, times: np.ndarr
     return out
 
 
-def output_function(loop: ClosedLoop, samples: int = 10_000, compile: bool = True) -> ca.Function:
+def output_function(loop: ClosedLoop, samples: int = 10_000, compile: bool = True,
+                    cache_directory: str | Path | None = None) -> ca.Function:
     """``loop.outputs`` mapped over *samples* points (compiled unless ``compile=False``)."""
     mapped = loop.outputs.map("sim_outputs", "serial", int(samples), [2], [])
-    return compile_function(mapped).function if compile else mapped
+    return compile_function(mapped, directory=cache_directory).function if compile else mapped
 
 
 def _signals(loop: ClosedLoop, fun: ca.Function, states: np.ndarray, times: np.ndarray,

@@ -1,0 +1,52 @@
+"""The tracking stage of ``dmeda demo``: track the planned trajectory with DME-DA.
+
+Wired into :data:`dmeda_ctrl.demo.STAGES` as ``"dmeda_ctrl.models.demo_stage:track_stage"``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from dmeda_ctrl.io import atomic_write_text, dumps_json
+
+__all__ = ["track_stage"]
+
+_CIRCLE_SECONDS = (10.0, 40.0)  # quick, full
+
+
+def track_stage(ctx) -> dict[str, Any]:
+    """Track ``ctx.results["plan"]["reference"]`` (a reference JSON file relative to
+    ``ctx.out``) if the planning stage wrote one, else the default circle.
+
+    Writes ``tracking.png``, ``tracking.csv`` (every 10th sample) and ``tracking.json``
+    (metrics and run metadata) into ``ctx.out``.
+
+    Returns
+    -------
+    dict
+        ``files``, ``reference``, ``duration`` and the tracking metrics
+        (``position_error_max``, ``steady_position_error_max``, ...).
+    """
+    from .closed_loop import closed_loop
+    from .reference import circle_reference, load_reference
+    from .simulate import simulate
+
+    out = Path(ctx.out)
+    ref_file = (ctx.results.get("plan") or {}).get("reference")
+    if ref_file:
+        reference = load_reference(out / ref_file)
+        duration = float(reference.duration) + 2.0
+    else:
+        reference = circle_reference()
+        duration = _CIRCLE_SECONDS[0] if ctx.quick else _CIRCLE_SECONDS[1]
+    loop = closed_loop(ctx.config, reference, "constant")
+    result = simulate(loop, duration, dt=1e-3, seed=ctx.seed)
+    result.plot(out / "tracking.png")
+    result.save_csv(out / "tracking.csv", every=10)
+    summary = result.to_dict()
+    summary.update(reference=reference.name, reference_file=ref_file, duration=duration)
+    atomic_write_text(out / "tracking.json", dumps_json(summary) + "\n")
+    metrics = result.metrics.to_dict()
+    return {"files": ["tracking.png", "tracking.csv", "tracking.json"], "reference": reference.name,
+            "duration": duration, **metrics}
