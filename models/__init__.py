@@ -1,1 +1,79 @@
-"""dmeda_ctrl.models: symbolic CasADi models (robot, ESO, controllers, closed loop)."""
+"""dmeda_ctrl.models: symbolic CasADi models of the robot, observer, controllers and closed loop.
+
+Modules
+-------
+plant        reduced differential-drive dynamics (DESIGN.md §3)
+derivation   Lagrange derivation of M(q), V_m, B, A, S and the reduction with S(q)
+reference    line / circle / table reference trajectories, reference files
+disturbance  time-varying disturbance profiles and the CLI specs
+eso          linear and ``fal`` extended state observer (§4)
+kinematic    Kanayama kinematic controller and its exact time derivative (§5)
+velocity     pluggable velocity-controller interface and registry
+dynamic      DME-DA dynamic controller with ESO compensation
+closed_loop  plant + ESO + controllers assembled into named CasADi Functions
+simulate     compiled fixed-step RK4 and CVODES simulation, SimulationResult
+compiled     C code generation + cached compilation of CasADi Functions
+metrics      tracking metrics;  plots: tracking figures
+benchmark    speed benchmark of the closed-loop simulation
+demo_stage   the tracking stage of ``dmeda demo``
+
+Every public name of these modules is re-exported here and imported lazily on first use
+(so ``import dmeda_ctrl.models`` stays cheap), e.g.
+``from dmeda_ctrl.models import ClosedLoopOptions, circle_reference``.  Two factories share
+their module's name and are therefore *not* re-exported (``dmeda_ctrl.models.closed_loop``
+and ``dmeda_ctrl.models.simulate`` are the modules)::
+
+    from dmeda_ctrl.models.closed_loop import closed_loop
+    from dmeda_ctrl.models.simulate import simulate
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS: dict[str, tuple[str, ...]] = {
+    "plant": ("STATE_NAMES", "INPUT_NAMES", "PARAMETER_NAMES", "DISTURBANCE_INPUT_NAMES",
+              "PlantModel", "plant_model", "plant_rhs", "lumped_disturbance", "control_acceleration"),
+    "derivation": ("DerivedRobotModel", "derive_robot", "christoffel_matrix", "lagrange_terms"),
+    "reference": ("REFERENCE_NAMES", "TABLE_KEYS", "REFERENCE_FORMAT", "Reference", "line_reference",
+                  "circle_reference", "table_reference", "reference_from_table", "load_reference",
+                  "save_reference", "reference_from_spec"),
+    "disturbance": ("DEFAULT_EDGE_HORIZON", "DISTURBANCE_SPECS", "DisturbancePart",
+                    "DisturbanceProfile", "DisturbanceSpec", "zero", "step", "square_wave", "sine",
+                    "acceleration", "channel_index", "disturbance_from_spec"),
+    "metrics": ("TrackingMetrics", "frame_errors", "position_error", "estimation_mask",
+                "overshoot_percent", "tracking_metrics"),
+    "plots": ("tracking_figure", "comparison_figure", "disturbance_figure", "save_figure"),
+    "eso": ("ESO_STATE_NAMES", "ESOModel", "eso_model", "eso_rhs", "fal", "eso_error_poles"),
+    "kinematic": ("KinematicModel", "kinematic_model", "kinematic_law", "kinematic_rate",
+                  "tracking_errors", "wrap_angle", "reference_rate"),
+    "velocity": ("VELOCITY_CONTROLLER_INPUTS", "VELOCITY_CONTROLLER_OUTPUTS", "VelocityControllerModel",
+                 "velocity_controller_model", "VELOCITY_CONTROLLERS", "register_velocity_controller",
+                 "get_velocity_controller", "available_velocity_controllers", "nominal_input_matrix"),
+    "dynamic": ("DME_DA_PARAM_NAMES", "dme_da_controller", "dme_da_torque"),
+    "closed_loop": ("ClosedLoopOptions", "ClosedLoop", "KINEMATIC_PARAM_NAMES",
+                    "ESO_PARAM_NAMES", "OUTPUT_NAMES", "pade_delay"),
+    "simulate": ("SimulationResult", "rk4_step", "FixedStepSimulator",
+                 "fixed_step_simulator", "output_function"),
+    "compiled": ("CompiledFunction", "compile_function", "cache_dir", "DEFAULT_FLAGS"),
+    "benchmark": ("speed_benchmark", "numpy_closed_loop_rhs", "PaperLoopConstants"),
+    "demo_stage": ("track_stage",),
+}
+
+_OWNER = {name: module for module, names in _EXPORTS.items() for name in names}
+
+__all__ = sorted(_OWNER)
+
+
+def __getattr__(name: str) -> Any:
+    module = _OWNER.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
