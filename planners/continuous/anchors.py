@@ -155,6 +155,8 @@ class CMAES(Optimizer):
         p = run.problem
         rng = run.rng
         width = float(np.mean(p.upper - p.lower))
+        if p.dim == 1:
+            raise ConfigError("cma-es needs dim >= 2 (pycma does not support 1-D problems)")
         popsize = o.popsize
         for _restart in range(o.restarts + 1):
             if run.done():
@@ -171,8 +173,6 @@ class CMAES(Optimizer):
                 opts["popsize"] = int(popsize)
             if o.cma_options:
                 opts.update(dict(o.cma_options))
-            if p.dim == 1:
-                raise ConfigError("cma-es needs dim >= 2 (pycma does not support 1-D problems)")
             x0 = run.uniform(1)[0]
             es = cma.CMAEvolutionStrategy(x0, o.sigma0 * width, opts)
             while not es.stop() and not run.done():

@@ -1,0 +1,253 @@
+"""Paper Table 1 and Fig. 7 benchmarks for the continuous optimisers (equal evaluation budgets).
+
+Protocol (paper §"optimisation capability", DESIGN.md §6/§8): D = 30, 500 iterations × 50
+ants = 25 000 objective evaluations per run for *every* algorithm, 20 runs.  Run r of every
+algorithm on function f uses the same seed (common random numbers), derived from the
+master ``seed``.  Population-based optimisers use 50 individuals (ants, particles, DE
+population); CMA-ES keeps pycma's default population with IPOP restarts.
+
+:func:`table1` returns best / mean / median / worst (and std) of the best observed value per
+run, plus the noise-free value of the returned point (``*_true``; differs from the observed
+value only for the noisy Quartic), the raw per-run values, and the paper's numbers.
+:func:`fig7_convergence` returns best-so-far curves (median over runs) against
+evaluations.  ``quick=True`` runs small versions for smoke tests and ``dmeda bench --quick``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+import numpy as np
+
+from dmeda_ctrl.errors import BenchmarkError
+
+from .base import Termination, optimizer, require_int
+from .paper_values import TABLE1, TABLE1_ALGORITHM_MAP
+from .problems import problem
+
+__all__ = [
+    "TABLE1_ALGORITHMS",
+    "FIG7_ALGORITHMS",
+    "protocol_options",
+    "run_seed",
+    "table1",
+    "fig7_convergence",
+    "plot_convergence",
+    "format_table1",
+]
+
+#: Algorithms of the Table 1 comparison (paper's three + the two external anchors).
+TABLE1_ALGORITHMS: tuple[str, ...] = ("de-mmaco", "acor", "pso", "scipy-de", "cma-es")
+#: Algorithms of the Fig. 7 convergence curves.
+FIG7_ALGORITHMS: tuple[str, ...] = ("de-mmaco", "acor", "pso", "scipy-de", "cma-es")
+
+_FULL = {"runs": 20, "dim": 30, "iterations": 500, "ants": 50}
+_FULL_FIG7 = {"runs": 5, "dim": 30, "iterations": 500, "ants": 50}
+_QUICK = {"runs": 3, "dim": 10, "iterations": 60, "ants": 20}
+
+
+def protocol_options(algorithm: str, ants: int) -> dict[str, Any]:
+    """Options that give *algorithm* ``ants`` individuals per iteration (paper: 50)."""
+    key = algorithm.lower()
+    if key in ("de-mmaco", "demmaco"):
+        return {"ants": ants, "archive": ants}
+    if key in ("acor", "iaco"):
+        return {"ants": ants, "archive": ants}
+    if key in ("pso", "pso-rrt"):
+        return {"particles": ants}
+    if key == "ga":
+        return {"population": ants}
+    if key in ("pso-ga", "psoga"):
+        return {"pso": {"particles": ants}}
+    if key == "scipy-de":
+        return {"population": max(5, ants)}
+    if key == "random-search":
+        return {"batch": ants}
+    return {}  # cma-es: pycma defaults
+
+
+def run_seed(seed: int, function_index: int, run: int) -> int:
+    """Seed of run *run* on function number *function_index* (shared by all algorithms)."""
+    return int(np.random.SeedSequence([int(seed), int(function_index), int(run)]).generate_state(1)[0])
+
+
+def _one_run(task: tuple[str, str, int, int, int, int]) -> dict[str, Any]:
+    algorithm, function, dim, budget, ants, seed = task
+    res = optimizer(algorithm, protocol_options(algorithm, ants)).minimize(
+        problem(function, dim), Termination(max_evaluations=budget), seed=seed)
+    if res.evaluations != budget:
+        raise BenchmarkError(f"{algorithm} used {res.evaluations} evaluations, budget {budget}")
+    return {"algorithm": algorithm, "function": function, "seed": seed, "best": res.f_best,
+            "best_true": res.f_true, "time_s": res.time_s, "history": np.asarray(res.history)}
+
+
+def _map(tasks: list[tuple], workers: int) -> list[dict[str, Any]]:
+    if workers <= 1:
+        return [_one_run(t) for t in tasks]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(_one_run, tasks, chunksize=1))
+
+
+def _stats(values: Sequence[float]) -> dict[str, float]:
+    v = np.asarray(values, dtype=float)
+    return {"best": float(v.min()), "mean": float(v.mean()), "median": float(np.median(v)),
+            "worst": float(v.max()), "std": float(v.std(ddof=1)) if v.size > 1 else 0.0}
+
+
+def _settings(quick: bool, full: dict[str, int] | None = None, **given: Any) -> dict[str, int]:
+    out = dict(_QUICK) if quick else dict(full or _FULL)
+    for k, v in given.items():
+        if v is not None:
+            out[k] = v
+    for k in ("runs", "dim", "iterations", "ants"):
+        out[k] = require_int(k, out[k])
+    return out
+
+
+def table1(runs: int | None = None, dim: int | None = None, iterations: int | None = None, ants: int | None = None,
+           seed: int = 0, algorithms: Sequence[str] = TABLE1_ALGORITHMS,
+           functions: Sequence[str] = ("schwefel12", "quartic"), workers: int = 1,
+           quick: bool = False) -> dict[str, Any]:
+    """Paper Table 1 at equal evaluation budgets (budget = iterations × ants per run).
+
+    Parameters
+    ----------
+    runs, dim, iterations, ants : int or None
+        Protocol; None = the paper's 20 runs, D = 30, 500 iterations, 50 ants, or with
+        ``quick=True`` 3 runs, D = 10, 60 iterations, 20 ants.
+    seed : int
+        Master seed.
+    algorithms, functions : sequence of str
+    workers : int
+        Processes (1 = serial).
+
+    Returns
+    -------
+    dict
+        ``{"protocol", "results": {function: {algorithm: {best, mean, median, worst, std,
+        best_true, mean_true, median_true, worst_true, runs, runs_true, time_s_mean}}},
+        "ranking_by_mean": {function: [...]}, "paper": TABLE1, "paper_map", "time_s"}``.
+    """
+    s = _settings(quick, runs=runs, dim=dim, iterations=iterations, ants=ants)
+    budget = s["iterations"] * s["ants"]
+    workers = require_int("workers", workers)
+    tasks = [(a, f, s["dim"], budget, s["ants"], run_seed(seed, fi, r))
+             for fi, f in enumerate(functions) for a in algorithms for r in range(s["runs"])]
+    for f in functions:  # validate names before spawning work
+        problem(f, s["dim"])
+    for a in algorithms:
+        optimizer(a, protocol_options(a, s["ants"]))
+    t0 = time.perf_counter()
+    out = _map(tasks, workers)
+    wall = time.perf_counter() - t0
+    results: dict[str, dict[str, Any]] = {}
+    for f in functions:
+        results[f] = {}
+        for a in algorithms:
+            rows = [o for o in out if o["function"] == f and o["algorithm"] == a]
+            st = _stats([o["best"] for o in rows])
+            st_true = {f"{k}_true": v for k, v in _stats([o["best_true"] for o in rows]).items()}
+            results[f][a] = {**st, **st_true, "runs": [o["best"] for o in rows],
+                             "runs_true": [o["best_true"] for o in rows], "seeds": [o["seed"] for o in rows],
+                             "time_s_mean": float(np.mean([o["time_s"] for o in rows]))}
+    ranking = {f: sorted(algorithms, key=lambda a: results[f][a]["mean"]) for f in functions}
+    return {"protocol": {**s, "budget": budget, "seed": seed, "workers": workers,
+                         "cpu_count": os.cpu_count()},
+            "results": results, "ranking_by_mean": ranking,
+            "paper": {f: TABLE1[f] for f in functions if f in TABLE1}, "paper_map": dict(TABLE1_ALGORITHM_MAP),
+            "time_s": wall}
+
+
+def _curve_on_grid(history: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """Best-so-far value at each evaluation count of *grid* (step function of the history)."""
+    evals, best = history[:, 1], history[:, 2]
+    idx = np.searchsorted(evals, grid, side="right") - 1
+    return np.where(idx >= 0, best[np.clip(idx, 0, None)], np.inf)
+
+
+def fig7_convergence(functions: Sequence[str] = ("bent_cigar", "discus"), runs: int | None = None,
+                     dim: int | None = None, iterations: int | None = None, ants: int | None = None, seed: int = 0,
+                     algorithms: Sequence[str] = FIG7_ALGORITHMS, workers: int = 1,
+                     quick: bool = False) -> dict[str, Any]:
+    """Fig. 7: best-so-far value vs evaluations (median and quartiles over *runs*).
+
+    Defaults (None): 5 runs, D = 30, 500 iterations, 50 ants (quick: as :func:`table1`).
+
+    Returns
+    -------
+    dict
+        ``{"protocol", "evaluations": [...] (= iteration × ants), "iterations": [...],
+        "curves": {function: {algorithm: {"median": [...], "q25": [...], "q75": [...],
+        "final_median": float, "at_iteration_50": float}}}, "time_s"}``.
+    """
+    s = _settings(quick, _FULL_FIG7, runs=runs, dim=dim, iterations=iterations, ants=ants)
+    budget = s["iterations"] * s["ants"]
+    tasks = [(a, f, s["dim"], budget, s["ants"], run_seed(seed, 100 + fi, r))
+             for fi, f in enumerate(functions) for a in algorithms for r in range(s["runs"])]
+    t0 = time.perf_counter()
+    out = _map(tasks, require_int("workers", workers))
+    grid = np.arange(1, s["iterations"] + 1) * s["ants"]
+    curves: dict[str, dict[str, Any]] = {}
+    for f in functions:
+        curves[f] = {}
+        for a in algorithms:
+            C = np.array([_curve_on_grid(o["history"], grid) for o in out
+                          if o["function"] == f and o["algorithm"] == a])
+            med = np.median(C, axis=0)
+            i50 = min(49, grid.size - 1)
+            curves[f][a] = {"median": med.tolist(), "q25": np.quantile(C, 0.25, axis=0).tolist(),
+                            "q75": np.quantile(C, 0.75, axis=0).tolist(), "final_median": float(med[-1]),
+                            "at_iteration_50": float(med[i50])}
+    return {"protocol": {**s, "budget": budget, "seed": seed}, "evaluations": grid.tolist(),
+            "iterations": list(range(1, s["iterations"] + 1)), "curves": curves,
+            "time_s": time.perf_counter() - t0}
+
+
+def plot_convergence(data: dict[str, Any], path: str | os.PathLike) -> None:
+    """Write the Fig. 7 curves of :func:`fig7_convergence` to an image file (log scale)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from dmeda_ctrl.io import atomic_path
+
+    funcs = list(data["curves"])
+    fig, axes = plt.subplots(1, len(funcs), figsize=(5.5 * len(funcs), 4), squeeze=False)
+    it = np.asarray(data["iterations"])
+    for ax, f in zip(axes[0], funcs):
+        for a, c in data["curves"][f].items():
+            ax.semilogy(it, np.maximum(np.asarray(c["median"]), 1e-300), label=a)
+            ax.fill_between(it, np.maximum(c["q25"], 1e-300), np.maximum(c["q75"], 1e-300), alpha=0.15)
+        ax.set_title(f"{f} (D={data['protocol']['dim']})")
+        ax.set_xlabel(f"iteration (× {data['protocol']['ants']} evaluations)")
+        ax.set_ylabel("best-so-far f (median over runs)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format=os.path.splitext(str(path))[1].lstrip(".") or "png")
+    plt.close(fig)
+
+
+def format_table1(data: dict[str, Any]) -> str:
+    """Plain-text Table 1: ours (observed and noise-free) beside the paper's rows."""
+    lines = [f"Table 1 (D={data['protocol']['dim']}, {data['protocol']['iterations']} it x "
+             f"{data['protocol']['ants']} ants = {data['protocol']['budget']} evals, "
+             f"{data['protocol']['runs']} runs)"]
+    inv = {v: k for k, v in data["paper_map"].items()}
+    for f, per in data["results"].items():
+        lines.append(f"{f}:")
+        lines.append(f"  {'algorithm':<10} {'best':>10} {'mean':>10} {'median':>10} {'worst':>10}   "
+                     f"{'mean(noise-free)':>16}")
+        for a, r in per.items():
+            lines.append(f"  {a:<10} {r['best']:10.3e} {r['mean']:10.3e} {r['median']:10.3e} {r['worst']:10.3e}   "
+                         f"{r['mean_true']:16.3e}")
+            paper = data["paper"].get(f, {}).get(inv.get(a, ""), None)
+            if paper:
+                lines.append(f"  {'  paper ' + inv[a]:<10} {paper['best']:10.3e} {paper['mean']:10.3e} "
+                             f"{paper['median']:10.3e} {paper['worst']:10.3e}")
+    return "\n".join(lines)
