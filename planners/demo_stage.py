@@ -1,0 +1,55 @@
+"""The planning stage of ``dmeda demo``: plan with DE-MMACO, write the figure, the plan and the reference.
+
+Register as ``"dmeda_ctrl.planners.demo_stage:plan_stage"``.  The stage draws a seeded
+20×20 map with 20 % obstacles (start (0, 0) and goal (19, 19) connected), plans with
+DE-MMACO (``field`` heuristic), compares with A*, and writes
+
+* ``map_paths.png`` — map, DE-MMACO and A* paths, shortcut waypoints;
+* ``plan.json`` — both results and the map (as a text grid);
+* ``reference.json`` — the time-parameterised reference of the DE-MMACO path in the
+  ``dmeda-reference`` format, cell size :data:`CELL_SIZE` = 0.5 m, limits v_max 0.5 m/s,
+  a_max 0.5 m/s², ω_max 1 rad/s, for the tracking stage.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from dmeda_ctrl.io import atomic_write_text, dumps_json
+
+__all__ = ["plan_stage", "CELL_SIZE"]
+
+#: Edge of a map cell in metres used for the demo reference.
+CELL_SIZE = 0.5
+
+
+def plan_stage(ctx) -> dict[str, Any]:
+    """Run the planning stage in ``ctx.out`` (see the module docstring); returns its summary."""
+    from .base import PlanningProblem, planner
+    from .benchmark import random_connected_grid
+    from .mapio import format_text_grid
+    from .plot import plot_paths, save_figure
+    from .trajectory import save_reference_json, trajectory_from_path
+
+    size = 20
+    grid, _ = random_connected_grid((size, size), 0.20, ctx.rng)
+    problem = PlanningProblem(grid, (0, 0), (size - 1, size - 1))
+    seed = int(ctx.rng.integers(0, 2**31 - 1))
+    best = planner("de-mmaco").solve(problem, seed=seed)
+    optimum = planner("astar").solve(problem)
+    traj = trajectory_from_path(best.path, cell_size=CELL_SIZE, v_max=0.5, a_max=0.5, omega_max=1.0,
+                                grid=grid, waypoints=best.smoothed_path,
+                                meta={"map": "demo 20x20, 20 % obstacles", "algorithm": best.algorithm,
+                                      "heuristic": best.heuristic, "seed": seed})
+    fig = plot_paths(grid, {"DE-MMACO": best, "A*": optimum}, problem.start, problem.goal,
+                     title="DE-MMACO vs A* (20x20, 20 % obstacles)", smoothed=True)
+    save_figure(fig, ctx.out / "map_paths.png")
+    plan = {"map": format_text_grid(grid).splitlines(), "start": list(problem.start), "goal": list(problem.goal),
+            "de_mmaco": best.to_dict(), "astar": optimum.to_dict(), "cell_size_m": CELL_SIZE}
+    atomic_write_text(ctx.out / "plan.json", dumps_json(plan, indent=2) + "\n")
+    save_reference_json(traj, ctx.out / "reference.json")
+    return {"files": ["map_paths.png", "plan.json", "reference.json"], "reference": "reference.json",
+            "length": best.length, "astar_length": optimum.length, "smoothed_length": best.smoothed_length,
+            "length_ratio": best.length / optimum.length, "time_ms": best.time_ms,
+            "heuristic": best.heuristic, "trajectory_duration_s": traj.duration,
+            "trajectory_collision_free": traj.collision_free, "cell_size_m": CELL_SIZE}
