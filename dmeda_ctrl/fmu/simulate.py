@@ -33,6 +33,27 @@ def input_table(t, **signals) -> np.ndarray:
     return table
 
 
+def _complete_inputs(table: np.ndarray, md: Any) -> np.ndarray:
+    """Add constant columns (start values) for inputs the table lacks (FMPy would warn)."""
+    names = table.dtype.names or ()
+    if "time" not in names:
+        raise FMUInputError("input table needs a 'time' column")
+    inputs = {v.name: v for v in md.modelVariables if v.causality == "input"}
+    unknown = [n for n in names if n != "time" and n not in inputs]
+    if unknown:
+        raise FMUInputError(f"input table column(s) {', '.join(unknown)} are not inputs of the FMU")
+    missing = [n for n in inputs if n not in names]
+    if not missing:
+        return table
+    full = np.zeros(table.size, dtype=list(table.dtype.descr) + [(n, float) for n in missing])
+    for n in names:
+        full[n] = table[n]
+    for n in missing:
+        start = inputs[n].start
+        full[n] = float(start) if start is not None else 0.0
+    return full
+
+
 def simulate_with_fmpy(path: str | os.PathLike[str], duration: float | None = None,
                        step: float | None = None, solver: str = "CVode", tolerance: float = 1e-8,
                        start_values: Mapping[str, float] | None = None, input=None,
@@ -82,6 +103,8 @@ def simulate_with_fmpy(path: str | os.PathLike[str], duration: float | None = No
             stop = float(exp.stopTime) if exp is not None and exp.stopTime is not None else t0 + 1.0
         else:
             stop = t0 + float(duration)
+        if input is not None:
+            input = _complete_inputs(input, md)
         if step is None and handle.interface == "CS" and exp is not None and exp.stepSize is not None:
             step = float(exp.stepSize)
 
