@@ -1,0 +1,174 @@
+"""Property tests for every planner behind the common interface, determinism and bounds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from dmeda_ctrl.errors import ConfigError, MapError
+from dmeda_ctrl.planners.astar import astar_search
+from dmeda_ctrl.planners.base import PLANNERS, PlanningProblem, PlanResult, Termination, planner
+from dmeda_ctrl.planners.grid import grid_map
+
+ALL = sorted(PLANNERS)
+FAST = {"mmas": dict(termination=Termination(15, 5)), "iaco": dict(termination=Termination(15, 5)),
+        "de-mmaco": dict(termination=Termination(5, 2)), "pso-rrt": dict(termination=Termination(3, 2)),
+        "astar": {}}
+PROPERTY = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def fast(name: str, **options):
+    return planner(name, options, **FAST[name])
+
+
+@st.composite
+def problems(draw, ndim=2):
+    seed = draw(st.integers(0, 2**31 - 1))
+    rng = np.random.default_rng(seed)
+    shape = tuple(draw(st.integers(2, 5 if ndim == 3 else 14)) for _ in range(ndim))
+    density = draw(st.floats(0.0, 0.45))
+    blocked = rng.random(shape) < density
+    free = np.flatnonzero(~blocked.ravel())
+    if free.size == 0:
+        blocked.flat[0] = False
+        free = np.array([0])
+    grid = grid_map(blocked)
+    s, g = rng.choice(free, size=2)
+    return PlanningProblem(grid, grid.cell(s), grid.cell(g))
+
+
+def check_result(problem: PlanningProblem, res: PlanResult) -> None:
+    grid = problem.grid
+    optimum = astar_search(grid, problem.start_index, problem.goal_index)
+    assert res.found == optimum.found
+    if not res.found:
+        assert res.path == [] and math.isinf(res.length)
+        return
+    path = res.path
+    assert path[0] == problem.start and path[-1] == problem.goal
+    total = 0.0
+    for a, b in zip(path[:-1], path[1:]):
+        d = [q - p for p, q in zip(a, b)]
+        assert max(abs(v) for v in d) == 1, "steps must go to a neighbour"
+        assert grid.is_free(b), "path enters an obstacle"
+        nz = [i for i, v in enumerate(d) if v]
+        for i in nz:                                   # orthogonal side cells must be free
+            side = list(a)
+            side[i] += d[i]
+            assert grid.is_free(side), "path cuts a corner"
+        if len(nz) == 3:
+            for i in nz:
+                side = list(b)
+                side[i] -= d[i]
+                assert grid.is_free(side), "path cuts a corner (3D)"
+        total += math.sqrt(sum(v * v for v in d))
+    assert res.length == pytest.approx(total, abs=1e-9)
+    assert res.length >= optimum.length - 1e-9
+    assert len(set(path)) == len(path), "loops must be removed"
+    assert res.smoothed_path[0] == problem.start and res.smoothed_path[-1] == problem.goal
+    assert res.smoothed_length <= res.length + 1e-9
+
+
+@pytest.mark.parametrize("name", ALL)
+@PROPERTY
+@given(problem=problems())
+def test_planner_properties_2d(name, problem):
+    check_result(problem, fast(name).solve(problem, seed=1))
+
+
+@pytest.mark.parametrize("name", ALL)
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(problem=problems(ndim=3))
+def test_planner_properties_3d(name, problem):
+    check_result(problem, fast(name).solve(problem, seed=2))
+
+
+@pytest.mark.parametrize("heuristic", ["local", "goal", "field"])
+@pytest.mark.parametrize("name", ["mmas", "de-mmaco", "iaco"])
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(problem=problems())
+def test_ant_heuristics_give_valid_paths(name, heuristic, problem):
+    check_result(problem, fast(name, heuristic=heuristic).solve(problem, seed=3))
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_unreachable_goal_gives_found_false(name):
+    blocked = np.zeros((9, 9), dtype=bool)
+    blocked[:, 4] = True                           # a wall splits the map
+    problem = PlanningProblem(grid_map(blocked), (0, 0), (8, 8))
+    res = fast(name).solve(problem, seed=0)
+    assert res.found is False and res.path == [] and res.to_dict()["length"] is None
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_start_equals_goal(name):
+    problem = PlanningProblem(grid_map(np.zeros((4, 4))), (1, 2), (1, 2))
+    res = fast(name).solve(problem, seed=0)
+    assert res.found and res.path == [(1, 2)] and res.length == 0.0
+
+
+def _random_problem(seed: int, size: int = 25, density: float = 0.25) -> PlanningProblem:
+    rng = np.random.default_rng(seed)
+    while True:
+        blocked = rng.random((size, size)) < density
+        blocked[0, 0] = blocked[-1, -1] = False
+        grid = grid_map(blocked)
+        if astar_search(grid, 0, grid.n_cells - 1).found:
+            return PlanningProblem(grid, (0, 0), (size - 1, size - 1))
+
+
+@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("heuristic", ["goal", "local"])
+def test_same_seed_same_path(name, heuristic):
+    problem = _random_problem(5)
+    opts = {"heuristic": heuristic} if name in ("mmas", "de-mmaco", "iaco") else {}
+    a = fast(name, **opts).solve(problem, seed=11)
+    b = fast(name, **opts).solve(problem, seed=11)
+    assert a.path == b.path and a.history == b.history
+    if name in ("mmas", "iaco", "de-mmaco", "pso-rrt") and heuristic == "local":
+        runs = {tuple(fast(name, **opts).solve(problem, seed=s).path) for s in range(4)}
+        assert len(runs) > 1, "different seeds should explore differently"
+
+
+def test_demmaco_is_bounded_by_astar_and_near_optimal_with_field():
+    for seed in range(4):
+        problem = _random_problem(100 + seed, size=30)
+        optimum = planner("astar").solve(problem)
+        res = planner("de-mmaco").solve(problem, seed=seed)
+        assert res.length >= optimum.length - 1e-9
+        assert res.length <= 1.05 * optimum.length
+        local = fast("de-mmaco", heuristic="local").solve(problem, seed=seed)
+        assert local.length >= optimum.length - 1e-9
+
+
+def test_mmas_warm_start_uses_pheromone():
+    problem = _random_problem(7)
+    first = planner("mmas", heuristic="goal").solve(problem, seed=0)
+    assert first.pheromone is not None and first.pheromone.shape == problem.grid.neighbours.shape
+    warm = planner("mmas", heuristic="goal").solve(problem, seed=1, pheromone=first.pheromone)
+    assert warm.found and warm.length <= first.length * 1.2
+    with pytest.raises(ConfigError, match="pheromone must have shape"):
+        planner("mmas").solve(problem, seed=0, pheromone=np.ones((3, 3)))
+
+
+def test_options_and_registry_errors():
+    with pytest.raises(ConfigError, match="did you mean 'n_ants'"):
+        planner("mmas", n_ant=3)
+    with pytest.raises(ConfigError, match="did you mean 'de-mmaco'"):
+        planner("de-mmacp")
+    with pytest.raises(ConfigError, match="rho must be in"):
+        planner("mmas", rho=1.5)
+    with pytest.raises(ConfigError, match="did you mean 'field'"):
+        planner("mmas", heuristic="fields")
+    with pytest.raises(ConfigError, match="population must be an integer >= 4"):
+        planner("de-mmaco", population=3)
+    with pytest.raises(ConfigError, match="max_iterations"):
+        Termination(max_iterations=0)
+    with pytest.raises(MapError, match="inside an obstacle"):
+        PlanningProblem(grid_map(np.array([[0, 1]])), (0, 0), (1, 0))
+    with pytest.raises(ConfigError, match="seed must be a non-negative integer"):
+        planner("astar").solve(PlanningProblem(grid_map(np.zeros((2, 2))), (0, 0), (1, 1)), seed=-1)
