@@ -103,7 +103,9 @@ def bode_figure(systems: Mapping[str, Any], omega: Sequence[float] | None = None
     for label, sys in systems.items():
         fr = frequency_response(sys, omega)
         line, = ax[0, 0].semilogx(fr.omega, fr.magnitude_db, label=label)
-        ax[1, 0].semilogx(fr.omega, fr.phase_deg, color=line.get_color())
+        phase = fr.phase_deg
+        phase = phase - 360.0 * np.floor(phase[-1] / 360.0 + 1.0)  # high-frequency phase in [−360, 0)
+        ax[1, 0].semilogx(fr.omega, phase, color=line.get_color())
         m = (margins or {}).get(label)
         if m and np.isfinite(m.get("gain_crossover_rad_s", np.nan)):
             wc = m["gain_crossover_rad_s"]
@@ -205,9 +207,12 @@ def sensitivity_figure(loops: Mapping[str, tuple[Any, Any]], omega: Sequence[flo
 
 def sweep_figure(x: Sequence[float], curves: Mapping[str, Mapping[str, Sequence[float]]],
                  marks: Mapping[str, Mapping[str, float]] | None = None,
-                 xlabel: str = "ESO bandwidth ω_o [rad/s]", title: str = "Observer gain study") -> Figure:
-    """Grid of log-log panels: ``curves = {panel title: {label: y values}}`` over *x*.
+                 xlabel: str = "ESO bandwidth ω_o [rad/s]", title: str = "Observer gain study",
+                 linear_panels: Sequence[str] = (), floor: Mapping[str, float] | None = None) -> Figure:
+    """Grid of panels: ``curves = {panel title: {label: y values}}`` over *x* (log x).
 
+    Panels are log-log except those in ``linear_panels`` (linear y, e.g. damping ratios
+    that may be negative); ``floor = {panel: y_min}`` sets a lower y limit.
     ``marks = {label: {panel title: y, "x": x}}`` adds single points (e.g. the paper's gains).
     """
     n = len(curves)
@@ -217,13 +222,21 @@ def sweep_figure(x: Sequence[float], curves: Mapping[str, Mapping[str, Sequence[
     xs = np.asarray(x, dtype=float)
     for k, (panel, lines) in enumerate(curves.items()):
         ax = axes[k // cols, k % cols]
+        lin = panel in linear_panels
         for label, ys in lines.items():
             y = np.asarray(ys, dtype=float)
-            ok = np.isfinite(y) & (y > 0)
-            ax.loglog(xs[ok], y[ok], marker=".", label=label)
+            ok = np.isfinite(y) & (lin | (y > 0))
+            ax.plot(xs[ok], y[ok], marker=".", label=label)
         for label, m in (marks or {}).items():
-            if panel in m and np.isfinite(m[panel]) and m[panel] > 0:
-                ax.loglog([m["x"]], [m[panel]], marker="*", ms=14, ls="none", label=label)
+            if panel in m and np.isfinite(m[panel]) and (lin or m[panel] > 0):
+                ax.plot([m["x"]], [m[panel]], marker="*", ms=14, ls="none", label=label)
+        ax.set_xscale("log")
+        if lin:
+            ax.axhline(0.0, color="r", lw=0.8, ls="--")
+        else:
+            ax.set_yscale("log")
+        if floor and panel in floor:
+            ax.set_ylim(bottom=floor[panel])
         ax.set_title(panel, fontsize=10)
         ax.set_xlabel(xlabel, fontsize=9)
         ax.grid(True, which="both", alpha=0.3)

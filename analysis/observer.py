@@ -50,6 +50,8 @@ __all__ = [
     "observer_grid",
     "parse_sweep_range",
     "recommend_bandwidth",
+    "control_noise_peak",
+    "DEFAULT_CANDIDATES",
 ]
 
 
@@ -470,52 +472,109 @@ def parse_sweep_range(text: str) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Recommendation:
-    """A recommended ESO bandwidth and the reasoning behind it."""
+    """A recommended ESO bandwidth, the rules it satisfies and the candidates' numbers."""
 
     bandwidth: float
     gains: ESOGains
     criteria: dict[str, float]
     reasons: tuple[str, ...]
+    table: tuple[dict[str, Any], ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-dict form."""
         return {"bandwidth_rad_s": self.bandwidth, "beta1": self.gains.beta1, "beta2": self.gains.beta2,
-                "criteria": self.criteria, "reasons": list(self.reasons)}
+                "criteria": self.criteria, "reasons": list(self.reasons), "candidates": list(self.table)}
 
 
-def recommend_bandwidth(tracking_bandwidth: float, velocity_gain: float,
-                        square_wave: SquareWaveSpec | None = None, separation: float = 5.0,
-                        error_fraction: float = 0.01,
-                        candidates: Sequence[float] = (1, 2, 5, 10, 15, 20, 30, 50, 100)) -> Recommendation:
-    """Smallest candidate ω_o meeting the three design rules of the observer study.
+def control_noise_peak(kf: float, beta1: float, beta2: float) -> float:
+    """‖K S‖∞ of one DME-DA velocity channel: measured-velocity noise to the control signal.
 
-    Rules: (1) the linear square-wave error outside the edge windows is at most
-    ``error_fraction`` of the edge height; (2) ω_o ≥ ``separation`` × the fastest
-    closed-loop tracking natural frequency (the ESO must follow disturbance changes
-    caused by the robot's own motion); (3) the z2 noise peak β2/β1 = ω_o/2 stays below
-    10 % of the velocity gain K_f (the controller's own direct noise path).
-    The smallest admissible ω_o is chosen because noise in z2 grows as ω_o^1.5 (H2).
+    K(s) = (K_f Δ + β2 s)/(s (s + β1)) is the controller with the ESO (u = −K y), P = 1/s;
+    the controller's own direct path gives ‖K S‖∞ → K_f, the ESO adds to it.
     """
+    import control
+
+    s = control.tf("s")
+    delta = s * s + beta1 * s + beta2
+    K = (kf * delta + beta2 * s) / (s * (s + beta1))
+    ks = K / (1 + K / s)
+    w = np.logspace(-2, 5, 1500)
+    return float(np.abs(ks(1j * w)).max())
+
+
+DEFAULT_CANDIDATES = (1.0, 2.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 60.0, 80.0, 100.0)
+
+
+def recommend_bandwidth(config: Any = None, v_ref: float = 0.5, square_wave: SquareWaveSpec | None = None,
+                        separation: float = 5.0, error_fraction: float = 0.01, min_damping: float = 0.2,
+                        control_noise_increase: float = 0.05,
+                        candidates: Sequence[float] = DEFAULT_CANDIDATES) -> Recommendation:
+    """Smallest candidate ω_o (β1 = 2ω_o, β2 = ω_o²) meeting the observer design rules.
+
+    Rules
+    -----
+    1. estimation speed: the exact linear square-wave error outside the edge windows is
+       at most ``error_fraction`` of the edge height;
+    2. separation: ω_o ≥ ``separation`` × the fastest natural frequency of the kinematic
+       loop at ``v_ref`` (the ESO must follow the disturbance changes caused by the
+       robot's own motion);
+    3. small-signal damping: the linearised full tracking loop (with friction) has every
+       damping ratio ≥ ``min_damping``. A slow ESO lags behind the linearised yaw
+       friction F_θ/(I v_s) and erodes the lateral mode's damping (for ω_o ≈ 3–12 rad/s
+       with the paper's robot the loop is small-signal unstable and the nonlinear loop
+       settles into a friction limit cycle);
+    4. control noise: the ESO raises the controller's measured-velocity noise gain
+       ‖K S‖∞ by at most ``control_noise_increase`` over K_f.
+
+    The smallest admissible ω_o is chosen because the noise in the estimate z2 itself
+    grows as ω_o^1.5 (H2 norm β2/√(2β1) = ω_o^1.5/2).
+    """
+    from dmeda_ctrl.config import default_config
+
+    from .error_models import straight_line_kinematic_poles, tracking_error_model
+    from .stability import stability
+
+    config = config or default_config()
     spec = square_wave or SquareWaveSpec()
-    tb = require_positive("tracking_bandwidth", tracking_bandwidth)
-    kf = require_positive("velocity_gain", velocity_gain)
+    kf = min(config.dynamic.kv, config.dynamic.komega)
+    tb = float(np.abs(straight_line_kinematic_poles(config.kinematic, v_ref)).max())
     jump = spec.amplitude * (2.0 if spec.symmetric else 1.0)
+    table = []
+    chosen = None
     for w in sorted(_check_values(candidates, "candidates")):
         a = analyse_observer(ESOGains.from_bandwidth(float(w)), square_wave=spec)
-        ok1 = a.square_wave.max_outside_windows <= error_fraction * jump
-        ok2 = w >= separation * tb
-        ok3 = a.noise_gain_peak <= 0.1 * kf
-        if ok1 and ok2 and ok3:
-            reasons = (
-                f"square-wave error outside the {spec.edge_window:g} s windows "
-                f"{a.square_wave.max_outside_windows:.3g} m/s^2 <= {error_fraction:.0%} of the "
-                f"{jump:g} m/s^2 edge",
-                f"omega_o = {w:g} rad/s >= {separation:g} x tracking bandwidth {tb:.3g} rad/s",
-                f"z2 noise peak beta2/beta1 = {a.noise_gain_peak:.3g} 1/s <= 10% of K_f = {kf:g}",
-                "smallest admissible candidate: z2 noise (H2 ~ omega_o^1.5/2) grows with omega_o",
-            )
-            return Recommendation(bandwidth=float(w), gains=a.gains, reasons=reasons,
-                                  criteria={"tracking_bandwidth_rad_s": tb, "velocity_gain": kf,
-                                            "separation": separation, "error_fraction": error_fraction})
-    raise AnalysisError("no candidate bandwidth meets the observer design rules; relax them "
-                        "(separation, error_fraction) or lower the velocity gain demands")
+        zeta = stability(tracking_error_model(config, v_ref=v_ref, eso=a.gains), lyapunov=False).min_damping
+        ksp = control_noise_peak(kf, a.beta1, a.beta2)
+        row = {"bandwidth_rad_s": float(w), "square_wave_error_linear": a.square_wave.max_outside_windows,
+               "tracking_loop_min_damping": zeta, "control_noise_peak": ksp,
+               "z2_noise_peak": a.noise_gain_peak, "z2_noise_h2": a.noise_gain_h2,
+               "rule_speed": a.square_wave.max_outside_windows <= error_fraction * jump,
+               "rule_separation": w >= separation * tb, "rule_damping": zeta >= min_damping,
+               "rule_control_noise": ksp <= (1.0 + control_noise_increase) * kf}
+        for k in ("rule_speed", "rule_separation", "rule_damping", "rule_control_noise"):
+            row[k] = bool(row[k])
+        row["admissible"] = all(row[k] for k in ("rule_speed", "rule_separation", "rule_damping",
+                                                 "rule_control_noise"))
+        table.append(row)
+        if chosen is None and row["admissible"]:
+            chosen = (a, row)
+    if chosen is None:
+        raise AnalysisError("no candidate bandwidth meets the observer design rules; relax them "
+                            "(separation, error_fraction, min_damping, control_noise_increase)")
+    a, row = chosen
+    w = row["bandwidth_rad_s"]
+    reasons = (
+        f"speed: square-wave error outside the {spec.edge_window:g} s windows "
+        f"{a.square_wave.max_outside_windows:.3g} m/s^2 <= {error_fraction:.0%} of the {jump:g} m/s^2 edge",
+        f"separation: omega_o = {w:g} rad/s >= {separation:g} x kinematic-loop natural frequency {tb:.3g} rad/s",
+        f"damping: smallest damping ratio of the linearised tracking loop {row['tracking_loop_min_damping']:.3g} "
+        f">= {min_damping:g}",
+        f"control noise: ||K S||inf = {row['control_noise_peak']:.4g} <= (1 + {control_noise_increase:g}) K_f "
+        f"= {(1 + control_noise_increase) * kf:.4g}",
+        f"smallest admissible candidate: z2 noise grows as omega_o^1.5 (H2 = {a.noise_gain_h2:.3g}, "
+        f"peak beta2/beta1 = {a.noise_gain_peak:.3g} 1/s)",
+    )
+    return Recommendation(bandwidth=float(w), gains=a.gains, reasons=reasons, table=tuple(table),
+                          criteria={"tracking_bandwidth_rad_s": tb, "velocity_gain": kf, "separation": separation,
+                                    "error_fraction": error_fraction, "min_damping": min_damping,
+                                    "control_noise_increase": control_noise_increase, "v_ref": v_ref})

@@ -21,7 +21,7 @@ from dmeda_ctrl.errors import AnalysisError
 
 from .observer import SquareWaveError
 
-__all__ = ["simulated_square_wave_error", "simulated_sweep"]
+__all__ = ["simulated_square_wave_error", "simulated_sweep", "residual_oscillation"]
 
 
 def simulated_square_wave_error(gains: ESOGains | None = None, config: Config | None = None,
@@ -70,3 +70,31 @@ def simulated_sweep(bandwidths: Sequence[float], config: Config | None = None, d
         raise AnalysisError("empty sweep of bandwidth")
     return [simulated_square_wave_error(ESOGains.from_bandwidth(float(w), alpha=alpha, delta=delta),
                                         config, duration, dt)[0] for w in values]
+
+
+def residual_oscillation(gains: ESOGains | None = None, config: Config | None = None, duration: float = 80.0,
+                         settle: float = 50.0, initial_offset: float = 0.05, dt: float = 1e-3) -> dict[str, float]:
+    """Residual motion on the straight line after the transient (nonlinear check of small-signal stability).
+
+    Starts with a lateral offset, simulates *duration* seconds and measures, for
+    t ≥ *settle*, the peak-to-peak lateral error and the peak yaw rate. A small-signal
+    unstable loop (see :func:`~.error_models.tracking_error_model`) shows a sustained
+    friction limit cycle with |ω| of the order of the friction smoothing v_s; a stable
+    one decays to numerical zero.
+    """
+    from dmeda_ctrl.models.closed_loop import closed_loop
+    from dmeda_ctrl.models.simulate import simulate
+
+    if not (0 < settle < duration):
+        raise AnalysisError(f"need 0 < settle < duration, got settle={settle}, duration={duration}")
+    config = config or default_config()
+    if gains is not None:
+        config = dataclasses.replace(config, eso=gains)
+    loop = closed_loop(config, reference="line")
+    res = simulate(loop, duration, dt=dt, method="rk4", initial_offset=initial_offset)
+    m = res.t >= settle
+    ey = res.errors[m, 1]
+    om = res.state("omega")[m]
+    return {"lateral_error_peak_to_peak_m": float(ey.max() - ey.min()),
+            "yaw_rate_peak_rad_s": float(np.abs(om).max()),
+            "steady_position_error_max_m": float(res.metrics.steady_position_error_max)}
