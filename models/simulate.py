@@ -4,7 +4,10 @@ Fixed step (``method="rk4"``)
     One classical RK4 step Function of the closed loop, ``mapaccum``-ed over a chunk of
     steps and compiled once to native code (:func:`~.compiled.compile_function`, cached on
     disk; CasADi VM fallback without a compiler).  Long runs are split into chunks so the
-    memory stays bounded.  The measurement-noise sample is held over each step.  An
+    memory stays bounded.  The last RK4 stage of a step is evaluated an instant
+    (1e-9·dt) before the step's end, so a disturbance edge on the time grid takes effect
+    exactly at the step it starts (not a quarter step early); edges between grid points cost
+    O(dt) as in any fixed-step scheme.  The measurement-noise sample is held over each step.  An
     actuation delay is exact here: the commanded torque sampled at the start of each step
     goes through a shift register of ``D = round(delay/dt)`` steps (zero torque before
     ``t0``); ``delay_method="pade"`` integrates the Padé model of ``ClosedLoop.f`` instead.
@@ -35,6 +38,10 @@ __all__ = ["SimulationResult", "simulate", "rk4_step", "FixedStepSimulator", "fi
 
 _METHODS = ("rk4", "cvodes")
 _DELAY_METHODS = ("shift", "pade")
+#: The last RK4 stage is evaluated at t_k + _END·dt, i.e. just before t_{k+1}: a step then
+#: sees piecewise-constant inputs (disturbance edges, table kinks) as they are on the open
+#: interval (t_k, t_{k+1}), which makes edges lying on the time grid exact.
+_END = 1.0 - 1e-9
 #: Doubles per chunk of stored states (bounds the memory of long runs).
 _CHUNK_DOUBLES = 2_000_000
 
@@ -49,7 +56,7 @@ def rk4_step(f: ca.Function, dt: float, name: str = "rk4_step") -> ca.Function:
     k1 = f(x, t, *rest)
     k2 = f(x + 0.5 * dt * k1, t + 0.5 * dt, *rest)
     k3 = f(x + 0.5 * dt * k2, t + 0.5 * dt, *rest)
-    k4 = f(x + dt * k3, t + dt, *rest)
+    k4 = f(x + dt * k3, t + _END * dt, *rest)
     x_next = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
     return ca.Function(name, ins, [x_next], [f.name_in(i) for i in range(f.n_in())], ["x_next"],
                        {"cse": True})
@@ -70,7 +77,7 @@ def _shift_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
     k1 = rate(xk, t)
     k2 = rate(xk + 0.5 * dt * k1, t + 0.5 * dt)
     k3 = rate(xk + 0.5 * dt * k2, t + 0.5 * dt)
-    k4 = rate(xk + dt * k3, t + dt)
+    k4 = rate(xk + dt * k3, t + _END * dt)
     x_next = xk + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
     out = ca.vertcat(x_next, buf[2:], tau_cmd)
     return ca.Function("rk4_shift_step", [xb, t, p, noise], [out], ["x", "t", "p", "noise"], ["x_next"],
