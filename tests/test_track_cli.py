@@ -1,0 +1,90 @@
+"""``dmeda track``: JSON report, plot/CSV files, one-line errors with exit status 2."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from dmeda_ctrl.models.reference import circle_reference, save_reference
+
+KEYS = ("position_error_max", "position_error_rms", "steady_position_error_max",
+        "disturbance_estimate_error_max", "overshoot_percent")
+
+
+def test_track_json_report(cli):
+    proc = cli("track", "--reference", "line", "--controller", "dme-da", "--duration", "8",
+               "--initial-offset", "0.3", "--eso-beta1", "160", "--eso-beta2", "110", "--json")
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert len(lines) == 1
+    data = json.loads(lines[0])
+    for key in KEYS:
+        assert isinstance(data[key], float)
+    assert data["position_error_max"] == pytest.approx(0.3, abs=1e-9)
+    assert data["steady_position_error_max"] < 0.10
+    assert data["eso_beta1"] == 160.0 and data["eso_beta2"] == 110.0 and data["controller"] == "dme-da"
+
+
+def test_track_reference_file_plot_csv_and_bandwidth(cli, tmp_path):
+    ref = tmp_path / "plan.json"
+    save_reference(circle_reference(), ref, times=np.linspace(0.0, 6.0, 61))
+    png, csv = tmp_path / "t.png", tmp_path / "t.csv"
+    proc = cli("track", "--reference", str(ref), "--eso-bandwidth", "10", "--plot", str(png),
+               "--csv", str(csv), "--disturbance", "square", "--json")
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    assert data["duration"] == pytest.approx(6.0)  # a file reference's own duration
+    assert data["eso_beta1"] == 20.0 and data["eso_beta2"] == 100.0
+    assert png.stat().st_size > 10_000 and csv.read_text().startswith("t,x,y")
+
+
+def test_track_text_output_with_noise_and_delay(cli):
+    proc = cli("track", "--reference", "line", "--duration", "3", "--noise", "0.2", "--seed", "3",
+               "--delay", "0.01")
+    assert proc.returncode == 0, proc.stderr
+    assert "position error max" in proc.stdout and "overshoot" in proc.stdout
+
+
+def _bad_file(tmp_path, name, **changes):
+    table = circle_reference().to_table(np.linspace(0, 2, 5))
+    table = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in table.items()}
+    table.update(changes)
+    path = tmp_path / name
+    path.write_text(json.dumps(table))
+    return path
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--duration", "-1"], "--duration must be > 0"),
+    (["--duration", "nan"], "--duration must be finite"),
+    (["--noise", "-0.1"], "--noise must be >= 0"),
+    (["--delay", "-0.5"], "--delay must be >= 0"),
+    (["--eso-beta1", "160"], "--eso-beta1 and --eso-beta2 must be given together"),
+    (["--eso-beta1", "1", "--eso-beta2", "2", "--eso-bandwidth", "3"], "either --eso-beta1"),
+    (["--eso-bandwidth", "inf"], "--eso-bandwidth must be finite"),
+    (["--controller", "nope"], "controller 'nope' is not available; available: dme-da"),
+    (["--reference", "triangle"], "unknown reference 'triangle'"),
+    (["--noise", "0.1", "--method", "cvodes"], "--noise needs --method rk4"),
+])
+def test_track_bad_input_exits_2_with_one_line(cli, args, message):
+    proc = cli("track", "--duration", "1", *args) if "--duration" not in args else cli("track", *args)
+    assert proc.returncode == 2
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and message in err[0], proc.stderr
+    assert proc.stdout == ""
+
+
+def test_track_bad_reference_files_exit_2(cli, tmp_path):
+    unknown = _bad_file(tmp_path, "unknown.json", omgea=[0, 0, 0, 0, 0])
+    proc = cli("track", "--reference", str(unknown), "--json")
+    assert proc.returncode == 2 and "unknown field 'omgea'" in proc.stderr
+    t = [0.0, 0.5, 0.4, 1.5, 2.0]
+    backwards = _bad_file(tmp_path, "backwards.json", t=t)
+    proc = cli("track", "--reference", str(backwards))
+    assert proc.returncode == 2 and "strictly increasing" in proc.stderr
+    nan = _bad_file(tmp_path, "nan.json", v=[0.5, float("nan"), 0.5, 0.5, 0.5])
+    proc = cli("track", "--reference", str(nan))
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
+    assert "'v'[1] is not finite" in proc.stderr
