@@ -8,7 +8,8 @@ seconds at ``dt`` three ways, side by side in one process:
    compilation (or cache loading) is timed separately;
 2. ``scipy.integrate.solve_ivp`` (RK45, ``rtol=1e-8``) on an independent NumPy
    implementation of the same closed-loop equations (:func:`numpy_closed_loop_rhs`);
-3. a plain Python loop calling the CasADi RK4 step Function once per step.
+3. a plain Python loop calling the CasADi RK4 step Function once per step (in the CasADi
+   VM, and again with the step compiled, to separate interpreter from call overhead).
 
 Timings are wall-clock minima over ``repeats`` runs and depend on the machine load.
 """
@@ -115,6 +116,7 @@ def speed_benchmark(duration: float = 60.0, dt: float = 1e-3, quick: bool = Fals
     from dmeda_ctrl.config import Config, ESOGains
 
     from .closed_loop import closed_loop
+    from .compiled import compile_function
     from .reference import circle_reference
     from .simulate import _run_fixed, fixed_step_simulator, rk4_step, simulate
 
@@ -155,6 +157,10 @@ def speed_benchmark(duration: float = 60.0, dt: float = 1e-3, quick: bool = Fals
     x_py = python_loop()
     py_s = (time.perf_counter() - start) * n_steps / py_steps
     py_agreement = float(np.max(np.abs(x_py - states[py_steps])))
+    step = compile_function(step).function  # same loop, native step: isolates Python overhead
+    start = time.perf_counter()
+    python_loop()
+    py_native_s = (time.perf_counter() - start) * n_steps / py_steps
 
     return {
         "duration_s": duration, "dt": dt, "steps": n_steps, "cores": os.cpu_count(),
@@ -166,6 +172,7 @@ def speed_benchmark(duration: float = 60.0, dt: float = 1e-3, quick: bool = Fals
         "solve_ivp_nfev": int(sol.nfev), "solve_ivp_vs_rk4_max_state_diff": agreement,
         "python_loop_s": py_s, "python_loop_extrapolated": py_steps < n_steps,
         "python_loop_vs_chunk_max_state_diff": py_agreement,
+        "python_loop_compiled_step_s": py_native_s,
         "speedup_vs_solve_ivp": ivp_s / integ_s, "speedup_vs_python_loop": py_s / integ_s,
         "casadi_version": ca.__version__,
         "note": "wall-clock minima on a shared machine; re-run with "
