@@ -1,0 +1,260 @@
+"""FMU export: variables and defaults (DESIGN §9), validation, FMPy vs native CasADi."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dmeda_ctrl.config import RobotParameters
+from dmeda_ctrl.errors import FMUError, FMUInputError
+
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
+
+
+def _load_cache():
+    name = "dmeda_fmu_test_cache"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, FIXTURES / "fmu" / "fmu_cache.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+cache = _load_cache()
+STATES = ("x", "y", "theta", "v", "omega")
+
+
+def _md(path):
+    from fmpy import read_model_description
+
+    return read_model_description(str(path))
+
+
+def _states(res, names=STATES):
+    keep = np.r_[0, np.flatnonzero(np.diff(res["time"]) > 0) + 1]  # drop event duplicates
+    return res["time"][keep], np.column_stack([res[n][keep] for n in names])
+
+
+@pytest.mark.parametrize("fmi", [3, 2])
+def test_plant_fmu_variables_and_defaults(fmi):
+    md = _md(cache.plant_fmu(fmi))
+    var = {v.name: v for v in md.modelVariables}
+    p = RobotParameters()
+    for name, value in zip(RobotParameters.PARAMETER_NAMES, p.as_vector()):
+        assert var[name].causality == "parameter" and var[name].variability == "tunable"
+        assert float(var[name].start) == pytest.approx(value, rel=0, abs=0)
+    for name in STATES:
+        assert var[name].initial == "exact" and float(var[name].start) == 0.0
+    for name in ("tau_r", "tau_l", "force_x", "force_y", "force_theta", "accel_v", "accel_omega"):
+        assert var[name].causality == "input" and float(var[name].start) == 0.0
+    assert all(v.unit is None for v in md.modelVariables)
+    if fmi == 3:
+        assert md.fmiVersion == "3.0" and md.modelExchange is not None and md.coSimulation is None
+        assert [d.variable.name for d in md.derivatives] == [f"der({n})" for n in STATES]
+        assert [d.variable.derivative.name for d in md.derivatives] == list(STATES)
+    else:
+        assert md.fmiVersion == "2.0" and md.coSimulation is not None and md.modelExchange is None
+
+
+def test_every_written_fmu_validates():
+    from fmpy.validation import validate_fmu
+
+    paths = [cache.plant_fmu(3), cache.plant_fmu(2)] + [cache.closed_loop_fmu(r, f)
+                                                        for r in ("line", "circle") for f in (3, 2)]
+    for path in paths:
+        assert validate_fmu(str(path)) == [], path.name
+        with zipfile.ZipFile(path) as zf:
+            assert zf.testzip() is None
+            assert any(n.startswith("sources/") for n in zf.namelist())
+
+
+def _torque_tables(t_end):
+    const = (np.array([0.0, t_end]), np.array([[1.0, 0.9], [1.0, 0.9]]))
+    edges = np.arange(0.0, t_end + 1e-9, 0.5)
+    vals = np.column_stack([1.2 * np.sin(edges[:-1]), 0.8 * np.cos(0.7 * edges[:-1])])
+    steps = (np.repeat(edges, 2)[1:-1], np.repeat(vals, 2, axis=0))
+    return {"constant": const, "time-varying": steps}
+
+
+@pytest.mark.parametrize("case", ["constant", "time-varying"])
+def test_plant_me_fmpy_cvode_matches_casadi_cvodes(case):
+    """FMPy CVode (rtol 1e-10) vs CasADi cvodes (1e-12) over 10 s: ≤ 1e-6 relative."""
+    from dmeda_ctrl.fmu.compare import plant_solution, relative_difference
+    from dmeda_ctrl.fmu.simulate import input_table, simulate_with_fmpy
+
+    tab_t, tab_u = _torque_tables(10.0)[case]
+    x0 = [0.1, -0.2, 0.3, 0.1, 0.0]
+    res = simulate_with_fmpy(cache.plant_fmu(3), duration=10.0, step=0.01, tolerance=1e-10,
+                             start_values=dict(zip(STATES, x0)),
+                             input=input_table(tab_t, tau_r=tab_u[:, 0], tau_l=tab_u[:, 1]))
+    t, fmu = _states(res)
+    assert t[-1] == pytest.approx(10.0) and t.size == 1001
+    native = plant_solution(t, tab_t, tab_u, x0=x0)
+    assert relative_difference(fmu, native) <= 1e-6
+    assert np.ptp(native[:, 3]) > 0.5  # the robot really moved
+
+
+def test_plant_parameters_are_tunable():
+    from dmeda_ctrl.fmu.compare import plant_solution, relative_difference
+    from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
+
+    heavy = RobotParameters(mass=35.0, disturbance=(0.0, 1.0, -2.0))
+    starts = {"mass": 35.0, "disturbance_x": 0.0, "disturbance_y": 1.0, "disturbance_theta": -2.0,
+              "tau_r": 1.5, "tau_l": 1.2}
+    res = simulate_with_fmpy(cache.plant_fmu(3), duration=3.0, step=0.01, tolerance=1e-10,
+                             start_values=starts)
+    t, fmu = _states(res)
+    native = plant_solution(t, [0.0, 3.0], [[1.5, 1.2], [1.5, 1.2]], heavy)
+    assert relative_difference(fmu, native) <= 1e-6
+    default = plant_solution(t, [0.0, 3.0], [[1.5, 1.2], [1.5, 1.2]])
+    assert relative_difference(fmu, default) > 1e-2
+
+
+def test_plant_me_runs_with_fmpy_euler():
+    """No event indicators: fmi3GetEventIndicators(n=0) returns OK, so Euler works."""
+    from dmeda_ctrl.fmu.compare import plant_solution
+    from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
+
+    res = simulate_with_fmpy(cache.plant_fmu(3), duration=1.0, step=1e-4, solver="Euler",
+                             start_values={"tau_r": 1.0, "tau_l": 0.9, "v": 0.1})
+    t, fmu = _states(res)
+    native = plant_solution(t, [0, 1.0], [[1.0, 0.9], [1.0, 0.9]], x0=[0, 0, 0, 0.1, 0])
+    err = np.max(np.abs(fmu - native))
+    assert 1e-7 < err < 2e-2  # first-order method at h = 1e-4
+
+
+def test_plant_cs_matches_rk4_at_same_step_and_cvodes_to_h4():
+    """FMI 2.0 CS (RK4 inside): = CasADi RK4 at the same step (1e-9); O(h^4) to cvodes."""
+    import casadi as ca
+
+    from dmeda_ctrl.fmu.build import rk4_step_function
+    from dmeda_ctrl.fmu.compare import plant_solution, rk4_fixed
+    from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
+    from dmeda_ctrl.fmu.spec import plant_spec
+
+    spec = plant_spec()
+    step = rk4_step_function(spec)
+    u = np.array([2.0, 1.5, 0, 0, 0, 0, 0])
+    x0 = np.array([0, 0, 0.3, 0.5, 0.2])
+    p = np.array(RobotParameters().as_vector())
+    res = simulate_with_fmpy(cache.plant_fmu(2), duration=1.0, step=1e-3,
+                             start_values={"tau_r": 2.0, "tau_l": 1.5, "theta": 0.3, "v": 0.5, "omega": 0.2})
+    t, fmu = _states(res)
+    assert np.max(np.abs(fmu - rk4_fixed(step, x0, 0.0, 1e-3, t.size - 1, u, p))) < 1e-9
+    exact = plant_solution(t, [0, 1.0], [[2.0, 1.5], [2.0, 1.5]], x0=x0)
+    err_fmu = np.max(np.abs(fmu - exact))
+    assert err_fmu < 1e-6
+    # the compiled step is fourth order: doubling h multiplies the error by ~16
+    coarse = rk4_fixed(step, x0, 0.0, 2e-3, (t.size - 1) // 2, u, p)
+    err_coarse = np.max(np.abs(coarse - exact[::2]))
+    assert 8.0 < err_coarse / err_fmu < 24.0
+    assert isinstance(step, ca.Function)
+
+
+def test_cs_internal_substeps_split_the_communication_step():
+    """A 10 ms communication step runs ten 1 ms RK4 steps inside the FMU."""
+    from dmeda_ctrl.fmu.build import rk4_step_function
+    from dmeda_ctrl.fmu.compare import rk4_fixed
+    from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
+    from dmeda_ctrl.fmu.spec import plant_spec
+
+    res = simulate_with_fmpy(cache.plant_fmu(2), duration=1.0, step=1e-2,
+                             start_values={"tau_r": 1.0, "tau_l": 0.9, "v": 0.5})
+    t, fmu = _states(res)
+    ref = rk4_fixed(rk4_step_function(plant_spec()), [0, 0, 0, 0.5, 0], 0.0, 1e-3, 1000,
+                    np.array([1.0, 0.9, 0, 0, 0, 0, 0]), np.array(RobotParameters().as_vector()))
+    assert np.max(np.abs(fmu - ref[::10])) < 1e-9
+
+
+@pytest.mark.parametrize("reference", ["line", "circle"])
+def test_closed_loop_me_fmu_matches_native_cvodes(reference):
+    from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
+    from dmeda_ctrl.models.simulate import simulate
+
+    loop = cache.closed_loop(reference)
+    res = simulate_with_fmpy(cache.closed_loop_fmu(reference, 3), duration=8.0, step=0.01, tolerance=1e-10)
+    t, fmu = _states(res, loop.state_names)
+    native = simulate(loop, 8.0, 0.01, method="cvodes", rtol=1e-11, atol=1e-12)
+    assert np.allclose(t, native.t)
+    pos = np.hypot(fmu[:, 0] - native.states[:, 0], fmu[:, 1] - native.states[:, 1])
+    assert pos.max() < 1e-6
+    assert np.max(np.abs(fmu - native.states) / (1 + np.abs(native.states))) < 1e-5
+    # calculated outputs agree with the native signals
+    keep = np.r_[0, np.flatnonzero(np.diff(res["time"]) > 0) + 1]
+    assert np.allclose(res["position_error"][keep], native.position_error, atol=1e-6)
+    assert np.allclose(res["tau_r"][keep], native.torques[:, 0], atol=1e-3 * (1 + np.abs(native.torques).max()))
+    assert np.allclose(res["xt_v"][keep], native.xt[:, 0], atol=1e-5)
+
+
+@pytest.mark.parametrize("reference", ["line", "circle"])
+def test_closed_loop_cs_fmu_matches_native_rk4(reference):
+    """CS FMU (RK4, 1 ms inside) = native RK4 at 1 ms to round-off."""
+    from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
+    from dmeda_ctrl.models.simulate import simulate
+
+    loop = cache.closed_loop(reference)
+    res = simulate_with_fmpy(cache.closed_loop_fmu(reference, 2), duration=5.0, step=1e-3)
+    t, fmu = _states(res, loop.state_names)
+    native = simulate(loop, 5.0, 1e-3, method="rk4")
+    assert np.allclose(t, native.t)
+    assert np.max(np.abs(fmu - native.states)) < 1e-9
+    assert np.max(res["position_error"]) == pytest.approx(native.metrics.position_error_max, abs=1e-9)
+
+
+def test_closed_loop_gains_are_tunable():
+    from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
+    from dmeda_ctrl.models.simulate import simulate
+
+    loop = cache.closed_loop("circle")
+    res = simulate_with_fmpy(cache.closed_loop_fmu("circle", 2), duration=3.0, step=1e-3,
+                             start_values={"kv": 40.0, "eso_beta1": 30.0, "eso_beta2": 225.0, "mass": 24.0})
+    _, fmu = _states(res, loop.state_names)
+    native = simulate(loop, 3.0, 1e-3, method="rk4",
+                      p=loop.parameters(kv=40.0, eso_beta1=30.0, eso_beta2=225.0, mass=24.0))
+    assert np.max(np.abs(fmu - native.states)) < 1e-9
+
+
+def test_closed_loop_fmu_with_planned_reference_file(tmp_path):
+    """A table reference (dmeda-reference JSON) is compiled into the FMU."""
+    from dmeda_ctrl.fmu.export import build_closed_loop, export_closed_loop_fmu
+    from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
+    from dmeda_ctrl.models.reference import circle_reference, load_reference, save_reference
+    from dmeda_ctrl.models.simulate import simulate
+
+    ref_file = tmp_path / "planned.json"
+    save_reference(circle_reference(radius=1.5, speed=0.4), ref_file, times=np.linspace(0.0, 6.0, 121))
+    loop = build_closed_loop(load_reference(ref_file))
+    res_x = export_closed_loop_fmu(tmp_path / "planned.fmu", reference=str(ref_file), fmi=2)
+    md = _md(res_x.path)
+    assert float(md.defaultExperiment.stopTime) == pytest.approx(6.0)
+    res = simulate_with_fmpy(res_x.path, duration=6.0, step=1e-3)
+    _, fmu = _states(res, loop.state_names)
+    native = simulate(loop, 6.0, 1e-3, method="rk4")
+    assert np.max(np.abs(fmu - native.states)) < 1e-9
+
+
+def test_export_rejects_bad_arguments(tmp_path):
+    from dmeda_ctrl.fmu.export import export_plant_fmu
+
+    with pytest.raises(FMUInputError, match="fmi must be 3"):
+        export_plant_fmu(tmp_path / "a.fmu", fmi=1)
+    with pytest.raises(FMUInputError, match="end in .fmu"):
+        export_plant_fmu(tmp_path / "a.zip")
+    with pytest.raises(FMUInputError, match="fixed_step must be a positive"):
+        export_plant_fmu(tmp_path / "a.fmu", fmi=2, fixed_step=0.0)
+    assert not list(tmp_path.iterdir())
+
+
+def test_export_compiler_failure_is_fmuerror_and_leaves_nothing(tmp_path, monkeypatch):
+    from dmeda_ctrl.fmu.export import export_plant_fmu
+
+    monkeypatch.setenv("CC", "false")
+    with pytest.raises(FMUError, match="C compiler false failed"):
+        export_plant_fmu(tmp_path / "a.fmu")
+    assert not list(tmp_path.iterdir())
