@@ -151,6 +151,10 @@ class ChannelLoop:
         First frequency where |S| reaches 1/√2 from below (disturbance attenuation band).
     bandwidth_rad_s : float
         −3 dB bandwidth of T (``control.bandwidth``).
+    open_loop_rhp_poles : int
+        Poles of L in the open right half plane. When > 0 the closed loop is stable only
+        with that many counter-clockwise encirclements of −1, and a negative phase margin
+        does not mean instability (read the margins with the Nyquist plot).
     """
 
     channel: str
@@ -169,6 +173,7 @@ class ChannelLoop:
     Mt_frequency: float
     sensitivity_bandwidth_rad_s: float
     bandwidth_rad_s: float
+    open_loop_rhp_poles: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """Numbers of this loop (no transfer functions)."""
@@ -181,7 +186,7 @@ class ChannelLoop:
                 "delay_margin_s": self.delay_margin_s, "Ms": self.Ms, "Ms_frequency_rad_s": self.Ms_frequency,
                 "Mt": self.Mt, "Mt_frequency_rad_s": self.Mt_frequency,
                 "sensitivity_bandwidth_rad_s": self.sensitivity_bandwidth_rad_s,
-                "bandwidth_rad_s": self.bandwidth_rad_s}
+                "bandwidth_rad_s": self.bandwidth_rad_s, "open_loop_rhp_poles": self.open_loop_rhp_poles}
 
 
 @dataclass(frozen=True)
@@ -260,7 +265,8 @@ def _channel_loop(name: str, A, B, C, i: int, omega: np.ndarray) -> ChannelLoop:
                        phase_crossover_rad_s=float(wpc), delay_margin_s=delay_margin(L),
                        Ms=ms, Ms_frequency=wms, Mt=mt, Mt_frequency=wmt,
                        sensitivity_bandwidth_rad_s=_crossing_bandwidth(S, omega, 1 / math.sqrt(2), True),
-                       bandwidth_rad_s=bw)
+                       bandwidth_rad_s=bw, open_loop_rhp_poles=int(np.sum(np.linalg.eigvals(L.A).real > 1e-9))
+                       if L.A.size else 0)
 
 
 def loop_analysis(config: Config | None = None, v_ref: float = 0.5, omega_ref: float = 0.0,

@@ -307,6 +307,7 @@ class ObserverAnalysis:
     sample_time: float | None = None
     discrete_pole_radius: float | None = None
     notes: tuple[str, ...] = field(default_factory=tuple)
+    stable_continuous: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form used by ``dmeda analyse observer``."""
@@ -314,7 +315,8 @@ class ObserverAnalysis:
             "beta1": self.gains.beta1, "beta2": self.gains.beta2, "alpha": self.gains.alpha,
             "delta": self.gains.delta, "linear_zone_beta2": self.beta2,
             "poles": [[float(p.real), float(p.imag)] for p in self.poles],
-            "stable": self.stable, "natural_frequency_rad_s": self.natural_frequency,
+            "stable": self.stable, "stable_continuous": self.stable_continuous,
+            "natural_frequency_rad_s": self.natural_frequency,
             "damping": self.damping,
             "disturbance_bandwidth_rad_s": self.disturbance_bandwidth_rad_s,
             "disturbance_bandwidth_analytic_rad_s": self.disturbance_bandwidth_analytic_rad_s,
@@ -356,6 +358,7 @@ def analyse_observer(gains: ESOGains, sample_time: float | None = None,
     poles = np.roots([1.0, b1, b2]).astype(complex)
     poles = poles[np.argsort(-np.abs(poles.real))]
     stable = bool(np.all(poles.real < 0))
+    stable_continuous = stable
     notes = []
     if not gains.is_linear:
         notes.append(f"fal ESO (alpha={gains.alpha}, delta={gains.delta}): linear-zone beta2 = "
@@ -382,7 +385,8 @@ def analyse_observer(gains: ESOGains, sample_time: float | None = None,
         noise_gain_peak=b2 / b1, noise_gain_peak_frequency_rad_s=math.sqrt(b2),
         noise_gain_h2=b2 / math.sqrt(2.0 * b1),
         square_wave=square_wave_error_linear(b1, b2, square_wave),
-        sample_time=sample_time, discrete_pole_radius=radius, notes=tuple(notes))
+        sample_time=sample_time, discrete_pole_radius=radius, notes=tuple(notes),
+        stable_continuous=stable_continuous)
 
 
 @dataclass(frozen=True)

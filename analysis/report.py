@@ -93,6 +93,8 @@ def _fmt(x: Any, digits: int = 4) -> str:
 
 def _pole_text(poles) -> str:
     out = []
+    poles = np.asarray(poles, dtype=complex)
+    poles = poles[np.lexsort((poles.imag, -poles.real))]
     for p in poles:
         p = complex(p)
         out.append(_fmt(p.real) if abs(p.imag) < 1e-9 else _fmt(p))
@@ -240,7 +242,7 @@ def _loop_section(data: _Data, config: Config, analysed: ESOGains, other: ESOGai
                          "gm_db": _fmt(d["gain_margin_db"], 3), "pm": _fmt(d["phase_margin_deg"], 3),
                          "wgc": _fmt(d["gain_crossover_rad_s"]), "dm": _fmt(d["delay_margin_s"] * 1e3, 3),
                          "ms": _fmt(d["Ms"]), "mt": _fmt(d["Mt"]), "wbs": _fmt(d["sensitivity_bandwidth_rad_s"]),
-                         "wbt": _fmt(d["bandwidth_rad_s"])})
+                         "wbt": _fmt(d["bandwidth_rad_s"]), "rhp": d["open_loop_rhp_poles"]})
     data.context["loop_rows"] = rows
     data.context["loop_notes"] = list(la.notes)
     data.summary["loops"] = {"velocity_acceleration": la.to_dict(), "velocity_torque": lt.to_dict(),

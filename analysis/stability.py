@@ -52,7 +52,7 @@ class LyapunovResult:
     certified : bool
         True when P is symmetric positive definite: V(x) = xᵀPx is a Lyapunov function.
     residual : float
-        ‖AᵀP + PA + Q‖ / ‖Q‖.
+        Backward error ‖AᵀP + PA + Q‖ / (2‖A‖‖P‖ + ‖Q‖) (certified only below 1e-8).
     """
 
     P: np.ndarray | None
@@ -79,10 +79,12 @@ def lyapunov_check(A: Any, Q: np.ndarray | None = None) -> LyapunovResult:
         return LyapunovResult(P=None, min_eigenvalue=math.nan, certified=False, residual=math.inf)
     if not np.all(np.isfinite(P)):
         return LyapunovResult(P=None, min_eigenvalue=math.nan, certified=False, residual=math.inf)
-    res = float(np.linalg.norm(A.T @ P + P @ A + Q) / max(np.linalg.norm(Q), 1e-300))
+    # backward error: residual relative to the size of the terms (robust to ill-conditioned A)
+    scale = 2.0 * np.linalg.norm(A) * np.linalg.norm(P) + np.linalg.norm(Q)
+    res = float(np.linalg.norm(A.T @ P + P @ A + Q) / max(scale, 1e-300))
     sym = 0.5 * (P + P.T)
     lam = float(np.linalg.eigvalsh(sym).min()) if n else math.inf
-    return LyapunovResult(P=P, min_eigenvalue=lam, certified=bool(lam > 0 and res < 1e-6), residual=res)
+    return LyapunovResult(P=P, min_eigenvalue=lam, certified=bool(lam > 0 and res < 1e-8), residual=res)
 
 
 @dataclass(frozen=True)
