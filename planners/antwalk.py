@@ -213,6 +213,7 @@ class Colony:
         self.best_path: np.ndarray | None = None
         self.best_dirs: np.ndarray | None = None
         self.best_length = math.inf
+        self._lookup: np.ndarray | None = None
 
     @property
     def unreachable(self) -> bool:
@@ -244,6 +245,43 @@ class Colony:
         """Path, direction slots and length of ant *a* of the last walk."""
         m = int(self.lens[a])
         return self.paths[a, :m], self.dirs[a, :m], float(self.lengths[a])
+
+    def improve(self, a: int) -> float:
+        """Local search on ant *a*: line-of-sight shortcut, rasterised back to cells, loops removed.
+
+        The ant's buffers (path, directions, length) are replaced when the result is
+        shorter, and the global best is updated.  Returns the ant's (new) length.
+        """
+        from .postprocess import path_length_indices, rasterize, remove_loops, shortcut
+
+        path, _, length = self.ant(a)
+        cells = rasterize(self.grid, shortcut(self.grid, path))
+        if cells is None:
+            return length
+        cells = remove_loops(cells)
+        new_length = path_length_indices(self.grid, cells)
+        if new_length >= length - 1e-12:
+            return length
+        m = cells.size
+        self.paths[a, :m] = cells
+        self.dirs[a, : m - 1] = self._directions(cells)
+        self.lens[a] = m
+        self.lengths[a] = new_length
+        if new_length < self.best_length - 1e-12:
+            self.best_length = float(new_length)
+            self.best_path = cells.astype(np.int64)
+            self.best_dirs = self.dirs[a, :m].copy()
+        return float(new_length)
+
+    def _directions(self, cells: np.ndarray) -> np.ndarray:
+        if self._lookup is None:
+            from .postprocess import direction_lookup
+
+            self._lookup = direction_lookup(self.grid)
+        coords = np.stack(np.unravel_index(cells, self.grid.shape)[::-1], axis=1)
+        steps = np.diff(coords, axis=0) + 1
+        codes = (steps * (3 ** np.arange(self.grid.ndim))).sum(axis=1)
+        return self._lookup[codes].astype(np.int8)
 
     def mmas_update(self, path: np.ndarray, dirs: np.ndarray, length: float, rho: float,
                     q: float, ratio: float) -> tuple[float, float]:

@@ -306,6 +306,13 @@ def check_heuristic(value: str) -> str:
     return value
 
 
+def check_bool(name: str, value: Any) -> bool:
+    """Validate a boolean option."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ConfigError(f"{name} must be true or false, got {value!r}")
+    return bool(value)
+
+
 def as_int(name: str, value: Any, low: int = 1) -> int:
     """Validate an integer option >= *low*."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:

@@ -28,7 +28,7 @@ import numpy as np
 from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.options import require_in_range, require_positive
 
-from .base import Planner, PlanningProblem, RawPlan, Termination, as_int, check_heuristic
+from .base import Planner, PlanningProblem, RawPlan, Termination, as_int, check_bool, check_heuristic
 from .mmas import mmas_episode, new_colony
 
 __all__ = ["DEMMACOOptions", "DEMMACOPlanner", "PARAMETER_NAMES"]
@@ -53,7 +53,7 @@ class DEMMACOOptions:
         Mutation factor at the first and last generation.
     cr_min, cr_max : float
         Crossover probability at the first and last generation.
-    q, tau_ratio, deposit, heuristic, epsilon
+    q, tau_ratio, deposit, heuristic, epsilon, local_search
         As in :class:`~dmeda_ctrl.planners.mmas.MMASOptions`.
     """
 
@@ -70,9 +70,11 @@ class DEMMACOOptions:
     deposit: str = "iteration"
     heuristic: str = "field"
     epsilon: float = 0.1
+    local_search: bool = False
 
     def __post_init__(self) -> None:
         as_int("population", self.population, low=4)
+        check_bool("local_search", self.local_search)
         as_int("n_ants", self.n_ants)
         as_int("episode_iterations", self.episode_iterations)
         try:
@@ -120,7 +122,7 @@ class DEMMACOPlanner(Planner):
         def evaluate(theta: np.ndarray) -> float:
             alpha, beta, rho, q0 = (float(v) for v in theta)
             return mmas_episode(colony, o.episode_iterations, o.n_ants, alpha, beta, rho, q0, o.q,
-                                o.tau_ratio, o.deposit, rng)
+                                o.tau_ratio, o.deposit, rng, o.local_search)
 
         pop = lo + rng.random((o.population, len(lo))) * (hi - lo)
         fit = np.empty(o.population)

@@ -10,7 +10,8 @@ A representative of the "improved ACO" family the paper compares with:
   (ρ ← max(ρ_min, ``rho_decay``·ρ)) while the colony improves, so the search settles;
   after ``stagnation_reset`` iterations without improvement ρ jumps back to ``rho_max``
   to forget stale trails (diversification);
-* τ has a floor ``tau_floor``·τ0 so no edge becomes unreachable; no upper bound (not MMAS).
+* τ has a floor ``tau_floor``·τ0 so no edge becomes unreachable; no upper bound (not MMAS);
+* optional ``local_search``: the iteration-best ant is shortcut by line of sight (as in MMAS).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import numpy as np
 from dmeda_ctrl.options import require_in_range, require_nonnegative, require_positive
 
 from .antwalk import Colony, deposit_many
-from .base import Planner, PlanningProblem, RawPlan, Termination, as_int, check_heuristic
+from .base import Planner, PlanningProblem, RawPlan, Termination, as_int, check_bool, check_heuristic
 from .grid import octile_distance
 
 __all__ = ["IACOOptions", "IACOPlanner"]
@@ -47,9 +48,11 @@ class IACOOptions:
     tau_floor: float = 1e-3
     heuristic: str = "goal"
     epsilon: float = 0.1
+    local_search: bool = False
 
     def __post_init__(self) -> None:
         as_int("n_ants", self.n_ants)
+        check_bool("local_search", self.local_search)
         as_int("stagnation_reset", self.stagnation_reset)
         require_positive("alpha", self.alpha)
         require_nonnegative("beta", self.beta)
@@ -89,9 +92,11 @@ class IACOPlanner(Planner):
         while True:
             it += 1
             before = colony.best_length
-            if colony.walk(o.n_ants, o.alpha, o.beta, o.q0, rng) < 0 or \
-                    not np.isfinite(colony.lengths[:o.n_ants]).all():
+            a = colony.walk(o.n_ants, o.alpha, o.beta, o.q0, rng)
+            if a < 0 or not np.isfinite(colony.lengths[:o.n_ants]).all():
                 return RawPlan(empty, iterations=it, history=history, pheromone=colony.tau)
+            if o.local_search:
+                colony.improve(a)
             n = o.n_ants
             amounts = o.q / colony.lengths[:n]
             deposit_many(colony.tau, rho, colony.paths[:n], colony.dirs[:n], colony.lens[:n], amounts,

@@ -24,7 +24,7 @@ from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.options import require_in_range, require_nonnegative, require_positive
 
 from .antwalk import Colony
-from .base import Planner, PlanningProblem, RawPlan, Termination, as_int, check_heuristic
+from .base import Planner, PlanningProblem, RawPlan, Termination, as_int, check_bool, check_heuristic
 from .grid import octile_distance
 
 __all__ = ["MMASOptions", "MMASPlanner", "mmas_episode", "new_colony"]
@@ -56,6 +56,9 @@ class MMASOptions:
         ``local`` (paper), ``goal`` or ``field`` (default; DESIGN.md §10).
     epsilon : float
         ε of the ``field`` heuristic.
+    local_search : bool
+        Improve the iteration-best ant by line-of-sight shortcutting (rasterised back to a
+        legal cell path) before it deposits (off by default: the pure colony).
     """
 
     n_ants: int = 10
@@ -69,10 +72,12 @@ class MMASOptions:
     reinit_after: int = 10
     heuristic: str = "field"
     epsilon: float = 0.1
+    local_search: bool = False
 
     def __post_init__(self) -> None:
         as_int("n_ants", self.n_ants)
         as_int("reinit_after", self.reinit_after)
+        check_bool("local_search", self.local_search)
         require_positive("alpha", self.alpha)
         require_nonnegative("beta", self.beta)
         require_in_range("rho", self.rho, 0.0, 1.0, low_open=True, high_open=True)
@@ -94,7 +99,8 @@ def new_colony(problem: PlanningProblem, heuristic: str, epsilon: float, max_ant
 
 
 def mmas_episode(colony: Colony, n_iterations: int, n_ants: int, alpha: float, beta: float, rho: float,
-                 q0: float, q: float, tau_ratio: float, deposit: str, rng: np.random.Generator) -> float:
+                 q0: float, q: float, tau_ratio: float, deposit: str, rng: np.random.Generator,
+                 local_search: bool = False) -> float:
     """Run *n_iterations* MMAS iterations on *colony*; returns the best length found in them.
 
     Returns ``nan`` when an ant failed (the walk is exhaustive, so the goal is unreachable).
@@ -104,6 +110,8 @@ def mmas_episode(colony: Colony, n_iterations: int, n_ants: int, alpha: float, b
         a = colony.walk(n_ants, alpha, beta, q0, rng)
         if a < 0 or not np.isfinite(colony.lengths[:n_ants]).all():
             return math.nan
+        if local_search:
+            colony.improve(a)
         path, dirs, length = colony.ant(a)
         best = min(best, length)
         if deposit == "global":
@@ -132,7 +140,7 @@ class MMASPlanner(Planner):
             it += 1
             before = colony.best_length
             got = mmas_episode(colony, 1, o.n_ants, o.alpha, o.beta, o.rho, o.q0, o.q, o.tau_ratio,
-                               o.deposit, rng)
+                               o.deposit, rng, o.local_search)
             if math.isnan(got):
                 return RawPlan(np.zeros(0, dtype=np.int64), iterations=it, history=history,
                                pheromone=colony.tau)
