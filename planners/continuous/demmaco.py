@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dmeda_ctrl.options import require_in_range, require_positive
+from dmeda_ctrl.options import replace, require_in_range, require_positive
 
 from .acor import kernel_weights
 from .base import Optimizer, Run, reflect_into_bounds, register, require_int
@@ -62,14 +62,17 @@ class DEMMACOOptions:
 
     Parameters
     ----------
-    ants : int
-        Ants (new solutions) per iteration.
-    archive : int
-        Elite archive size k (DE parents, result).
+    ants : int or None
+        Ants (new solutions) per iteration; None = 2·(4 + ⌊3 ln D⌋) (at least 8).  The
+        paper protocol uses 50.
+    archive : int or None
+        Elite archive size k (DE parents, result); None = ``ants``.
     q_start, q_end : float
         ACO_R kernel locality at the start / end of the run (selected share of ants).
     deposit_gain : float
         Multiplier of the CMA-ES learning rates of the pheromone covariance.
+    deposit_max : float
+        Upper bound of the total deposit rate per iteration (binds in low dimensions).
     sigma0 : float
         Initial step as a fraction of the box width.
     sigma_min, sigma_max : float
@@ -89,11 +92,12 @@ class DEMMACOOptions:
         (0 disables it).
     """
 
-    ants: int = 50
-    archive: int = 50
+    ants: int | None = None
+    archive: int | None = None
     q_start: float = 0.3
     q_end: float = 0.2
     deposit_gain: float = 4.0
+    deposit_max: float = 0.3
     sigma0: float = 0.3
     sigma_min: float = 1e-300
     sigma_max: float = 1.0
@@ -108,11 +112,14 @@ class DEMMACOOptions:
     negative: float = 0.5
 
     def __post_init__(self) -> None:
-        require_int("ants", self.ants, 4)
-        require_int("archive", self.archive, 4)
+        if self.ants is not None:
+            require_int("ants", self.ants, 4)
+        if self.archive is not None:
+            require_int("archive", self.archive, 4)
         require_in_range("q_start", self.q_start, 0.0, 1.0, low_open=True)
         require_in_range("q_end", self.q_end, 0.0, 1.0, low_open=True)
         require_positive("deposit_gain", self.deposit_gain)
+        require_in_range("deposit_max", self.deposit_max, 0.0, 1.0, low_open=True)
         require_positive("sigma0", self.sigma0)
         require_positive("sigma_min", self.sigma_min)
         require_positive("sigma_max", self.sigma_max)
@@ -172,9 +179,11 @@ class _Pheromone:
         cs = (mueff + 2.0) / (n + mueff + 5.0)
         ds = 1.0 + 2.0 * max(0.0, math.sqrt((mueff - 1.0) / (n + 1.0)) - 1.0) + cs
         cc = (4.0 + mueff / n) / (n + 4.0 + 2.0 * mueff / n)
-        c1 = min(0.5, o.deposit_gain * 2.0 / ((n + 1.3) ** 2 + mueff))
-        cmu = min(1.0 - c1, o.deposit_gain * 2.0 * (mueff - 2.0 + 1.0 / mueff) / ((n + 2.0) ** 2 + mueff))
-        cmu = max(cmu, 0.0)
+        c1 = o.deposit_gain * 2.0 / ((n + 1.3) ** 2 + mueff)
+        cmu = max(0.0, o.deposit_gain * 2.0 * (mueff - 2.0 + 1.0 / mueff) / ((n + 2.0) ** 2 + mueff))
+        total = c1 + cmu
+        if total > o.deposit_max:  # low dimensions: the gained rates would replace C every iteration
+            c1, cmu = c1 * o.deposit_max / total, cmu * o.deposit_max / total
         m_old = self.m
         Y = (X - m_old) / self.sigma
         y = w @ Y
@@ -238,6 +247,8 @@ class DEMMACO(Optimizer):
     def _run(self, run: Run) -> None:
         o = self.options
         p = run.problem
+        ants = o.ants or max(8, 2 * (4 + int(3.0 * math.log(p.dim))))
+        o = replace(o, ants=ants, archive=o.archive or ants)
         rng = run.rng
         width = p.upper - p.lower
         # iteration 1: uniform ants fill the archive
