@@ -1,0 +1,212 @@
+"""Co-simulation master: DME-DA in Python driving plant FMUs (own and third-party)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dmeda_ctrl.errors import FMUInputError, ModelError
+
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
+
+
+def _load_cache():
+    name = "dmeda_fmu_test_cache"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, FIXTURES / "fmu" / "fmu_cache.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+cache = _load_cache()
+
+
+def _native(reference, duration, h, method="rk4"):
+    from dmeda_ctrl.models.simulate import simulate
+
+    loop = cache.closed_loop(reference)
+    if method == "rk4":
+        return simulate(loop, duration, h, method="rk4")
+    return simulate(loop, duration, h, method="cvodes", rtol=1e-11, atol=1e-12)
+
+
+def _pos_diff(a, b):
+    n = min(a.t.size, b.t.size)
+    return float(np.max(np.hypot(a.states[:n, 0] - b.states[:n, 0], a.states[:n, 1] - b.states[:n, 1])))
+
+
+def test_stage_coupling_with_me_fmu_equals_native_rk4():
+    """Controller evaluated at every RK4 stage: identical to the native RK4 closed loop."""
+    from dmeda_ctrl.fmu.master import cosimulate
+
+    loop = cache.closed_loop("circle")
+    res = cosimulate(cache.plant_fmu(3), loop, duration=5.0, step=1e-3, coupling="stage")
+    native = _native("circle", 5.0, 1e-3)
+    assert res.t.shape == native.t.shape and np.allclose(res.t, native.t)
+    assert np.max(np.abs(res.states - native.states)) < 1e-10
+    assert res.metrics.position_error_max == pytest.approx(native.metrics.position_error_max, rel=1e-9)
+    assert res.meta["interface"] == "ME" and res.meta["coupling"] == "stage"
+    assert np.allclose(res.torques, native.torque_commands, atol=1e-8)
+
+
+@pytest.mark.parametrize("which", ["ME", "CS"])
+def test_zoh_master_converges_to_native_with_the_communication_step(which):
+    """Sampled-data coupling: difference to the continuous loop is O(h) (ratio ~2 per halving)."""
+    from dmeda_ctrl.fmu.master import cosimulate
+
+    loop = cache.closed_loop("circle")
+    fmu = cache.plant_fmu(3 if which == "ME" else 2)
+    exact = _native("circle", 4.0, 1e-3, method="cvodes")
+    diffs = {}
+    for h in (2e-3, 1e-3):
+        res = cosimulate(fmu, loop, duration=4.0, step=h)
+        assert res.meta["interface"] == which
+        stride = int(round(h / 1e-3))
+        sub = exact.states[::stride][: res.t.size]
+        diffs[h] = float(np.max(np.abs(res.states[:, :5] - sub[:, :5])))
+    assert diffs[1e-3] < 5e-3
+    assert 1.6 < diffs[2e-3] / diffs[1e-3] < 2.5
+    assert res.metrics.position_error_max < 1e-3
+
+
+def test_zoh_me_and_cs_agree():
+    from dmeda_ctrl.fmu.master import cosimulate
+
+    loop = cache.closed_loop("line")
+    me = cosimulate(cache.plant_fmu(3), loop, duration=3.0, step=1e-3)
+    cs = cosimulate(cache.plant_fmu(2), loop, duration=3.0, step=1e-3)
+    assert np.max(np.abs(me.states - cs.states)) < 1e-9
+
+
+def test_master_drives_third_party_pythonfmu_plant():
+    """A CS FMU built by PythonFMU (other names, own RK4 at 0.1 ms) via a name mapping."""
+    from dmeda_ctrl.fmu.master import cosimulate
+
+    fmu = cache.pythonfmu_plant()
+    loop = cache.closed_loop("circle")
+    res = cosimulate(fmu, loop, duration=2.0, step=1e-3, mapping=cache.PYTHONFMU_MAPPING)
+    ours = cosimulate(cache.plant_fmu(2), loop, duration=2.0, step=1e-3)
+    assert res.meta["interface"] == "CS" and res.meta["fmi_version"] == "2.0"
+    assert set(res.meta["parameters_set"]) >= {"mass", "inertia", "friction_smoothing"}
+    # same sampled-data loop; the plants differ only by their internal steps (RK4 1e-4 vs 1e-3)
+    assert _pos_diff(res, ours) < 1e-6
+    exact = _native("circle", 2.0, 1e-3, method="cvodes")
+    assert _pos_diff(res, exact) < 1e-3
+
+
+def test_parameters_are_passed_to_the_fmu():
+    from dmeda_ctrl.fmu.master import cosimulate
+    from dmeda_ctrl.models.simulate import simulate
+
+    loop = cache.closed_loop("line")
+    p = loop.parameters(mass=30.0, disturbance_x=-3.0)
+    res = cosimulate(cache.plant_fmu(3), loop, duration=2.0, step=1e-3, coupling="stage", p=p)
+    native = simulate(loop, 2.0, 1e-3, method="rk4", p=p)
+    assert np.max(np.abs(res.states - native.states)) < 1e-10
+    default = simulate(loop, 2.0, 1e-3, method="rk4")
+    assert np.max(np.abs(res.states - default.states)) > 1e-5
+
+
+def test_time_varying_disturbance_is_fed_through_fmu_inputs():
+    """The square-wave acceleration disturbance reaches the FMU via its accel_v input."""
+    from dmeda_ctrl.fmu.export import build_closed_loop
+    from dmeda_ctrl.fmu.master import cosimulate
+    from dmeda_ctrl.models.disturbance import square_wave
+    from dmeda_ctrl.models.simulate import simulate
+
+    loop = build_closed_loop("line", disturbance=square_wave(amplitude=5.0, period=1.0, start=0.25))
+    res = cosimulate(cache.plant_fmu(3), loop, duration=2.0, step=1e-3, coupling="stage")
+    native = simulate(loop, 2.0, 1e-3, method="rk4")
+    assert np.max(np.abs(res.states - native.states)) < 1e-8
+    with pytest.raises(FMUInputError, match="time-varying disturbance needs"):
+        cosimulate(cache.pythonfmu_plant(), loop, duration=0.1, step=1e-3,
+                   mapping=cache.PYTHONFMU_MAPPING)
+
+
+def test_master_input_errors(tmp_path):
+    from dmeda_ctrl.fmu.master import cosimulate
+
+    loop = cache.closed_loop("line")
+    with pytest.raises(FMUInputError, match=r"missing expected variable\(s\) x, y, theta, v, omega"):
+        cosimulate(cache.pythonfmu_plant(), loop, duration=0.1)
+    with pytest.raises(FMUInputError, match="unknown name 'thetta' .*did you mean 'theta'"):
+        cosimulate(cache.plant_fmu(3), loop, duration=0.1, mapping={"thetta": "theta"})
+    with pytest.raises(FMUInputError, match=r"mapped parameter\(s\) not in the FMU: mass->weight"):
+        cosimulate(cache.plant_fmu(3), loop, duration=0.1, mapping={"mass": "weight"})
+    with pytest.raises(FMUInputError, match="coupling 'stage' needs a Model Exchange FMU"):
+        cosimulate(cache.plant_fmu(2), loop, duration=0.1, coupling="stage")
+    with pytest.raises(FMUInputError, match="coupling must be one of"):
+        cosimulate(cache.plant_fmu(2), loop, duration=0.1, coupling="euler")
+    with pytest.raises(FMUInputError, match="must not exceed the duration"):
+        cosimulate(cache.plant_fmu(2), loop, duration=0.1, step=0.5)
+    with pytest.raises(ValueError, match="step"):
+        cosimulate(cache.plant_fmu(2), loop, duration=1.0, step=-1.0)
+    with pytest.raises(FMUInputError, match="FMU file not found"):
+        cosimulate(tmp_path / "none.fmu", loop, duration=0.1)
+
+
+def test_delay_is_rejected():
+    from dmeda_ctrl.fmu.master import controller_function
+    from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
+
+    loop = closed_loop(reference="line", options=ClosedLoopOptions(delay=0.05))
+    with pytest.raises(ModelError, match="does not model actuation delay"):
+        controller_function(loop)
+
+
+def _container(plant: Path, target: Path) -> Path:
+    """FMPy container FMU (FMI 3.0 container) around the FMI 2.0 CS plant FMU."""
+    import tempfile
+    import uuid
+
+    from fmpy import read_model_description
+    from fmpy.container_fmu.cli import create_container_fmu
+    from fmpy.container_fmu.config import Component, Configuration
+    from fmpy.model_description import CoSimulation, ModelDescription, ModelVariable
+
+    pmd = read_model_description(str(plant))
+    md = ModelDescription()
+    md.fmiVersion = "3.0"
+    md.modelName = "container"
+    md.guid = md.instantiationToken = "{" + str(uuid.uuid4()) + "}"
+    md.coSimulation = CoSimulation()
+    md.coSimulation.modelIdentifier = "container_fmu"
+    md.coSimulation.fixedInternalStepSize = 1e-3
+    comp = Component(name="plant", filename=plant, modelDescription=pmd)
+    pv = {v.name: v for v in pmd.modelVariables}
+    tv = ModelVariable(name="time", causality="independent", variability="continuous")
+    tv.type = "Float64"
+    md.modelVariables.append(tv)
+    mappings = {}
+    for name, causality in (("tau_r", "input"), ("tau_l", "input"), ("x", "output"), ("v", "output")):
+        v = ModelVariable(name=name, causality=causality, variability="continuous")
+        v.type = "Float64"
+        if causality == "input":
+            v.start = "0.0"
+        mappings[v] = [(comp, pv[name])]
+        md.modelVariables.append(v)
+    cfg = Configuration(parallelDoStep=False, modelDescription=md, components=[comp], connections=[],
+                        variableMappings=mappings)
+    create_container_fmu(cfg, Path(tempfile.mkdtemp(dir=cache.ROOT)), target)
+    return target
+
+
+def test_cs_fmu_runs_inside_fmpy_container_fmu():
+    """FMPy's container FMU takes Co-Simulation FMUs only: our FMI 2.0 CS plant works in it."""
+    from fmpy import simulate_fmu
+
+    path = cache.ROOT / "container.fmu"
+    if not path.exists():
+        _container(cache.plant_fmu(2), path)
+    starts = {"tau_r": 1.0, "tau_l": 0.9}
+    inside = simulate_fmu(str(path), stop_time=2.0, output_interval=1e-3, start_values=starts)
+    alone = simulate_fmu(str(cache.plant_fmu(2)), stop_time=2.0, output_interval=1e-3, start_values=starts)
+    assert inside["x"][-1] == pytest.approx(alone["x"][-1], abs=1e-12)
+    assert np.max(np.abs(inside["v"] - alone["v"])) < 1e-12
+    assert abs(alone["v"][-1]) > 1.0
