@@ -1,1 +1,28 @@
-"""FMU export (FMI 3.0 ME, FMI 2.0 CS), validation and the co-simulation master."""
+"""FMU export (FMI 3.0 ME, FMI 2.0 CS), safe reading, FMPy simulation and the co-simulation master.
+
+Public API (imported lazily, so ``import dmeda_ctrl.fmu`` stays cheap):
+
+- :func:`export_plant_fmu`, :func:`export_closed_loop_fmu` (:mod:`.export`)
+- :func:`open_fmu`, :func:`inspect_fmu` (:mod:`.reader`)
+- :func:`simulate_with_fmpy`, :func:`input_table` (:mod:`.simulate`)
+- :func:`cosimulate` (:mod:`.master`), :func:`cosim_benchmark` (:mod:`.benchmark`)
+- :func:`fmu_stage` (:mod:`.stage`, the ``dmeda demo`` stage)
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__all__ = ["export_plant_fmu", "export_closed_loop_fmu", "open_fmu", "inspect_fmu",
+           "simulate_with_fmpy", "input_table", "cosimulate", "cosim_benchmark", "fmu_stage"]
+
+_WHERE = {"export_plant_fmu": "export", "export_closed_loop_fmu": "export", "open_fmu": "reader",
+          "inspect_fmu": "reader", "simulate_with_fmpy": "simulate", "input_table": "simulate",
+          "cosimulate": "master", "cosim_benchmark": "benchmark", "fmu_stage": "stage"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _WHERE:
+        return getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -227,7 +227,6 @@ def _run(loop, handle, fmu, ctrl_fun, names, start, x0, p, need_w, n_steps, h, c
     ctrl = _FastCall(ctrl_fun)
     ctrl.args[3][:] = p
     w_fun = loop.disturbance.profile.function if need_w else None
-    n_xc = loop.n_core - 5
     states = np.empty((n_steps + 1, loop.n_core))
     taus = np.empty((n_steps + 1, 2))
     xc = np.array(x0[5:loop.n_core], dtype=float)
@@ -269,7 +268,6 @@ def _run(loop, handle, fmu, ctrl_fun, names, start, x0, p, need_w, n_steps, h, c
     ctrl.args[1][:] = meas
     ctrl.args[2][0] = t0 + n_steps * h
     taus[n_steps] = ctrl()[0]
-    _ = n_xc
     meta = {"method": f"cosim-{fmu.interface}", "fmu": str(handle.path), "fmi_version": handle.fmi_version,
             "interface": fmu.interface, "coupling": coupling, "step": h, "dt": h,
             "duration": n_steps * h, "steps": n_steps, "loop_seconds": loop_seconds,
