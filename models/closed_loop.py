@@ -22,8 +22,9 @@ Signal flow inside ``f(x, t, p)``::
     ż   = eso(z, y, M̄_nom⁻¹ B̄_nom τ)           (commanded τ, or the applied one: eso_input)
     ẋ_plant = plant(x_plant, τ_applied, p_plant, w)
 
-``τ_applied = τ`` without delay; with ``options.delay = T > 0`` the continuous model uses a
-Padé approximant of ``e^{−sT}`` per torque channel (order ``options.pade_order``; order 2:
+``τ_applied = τ`` without delay; with ``options.delay = T > 0`` (on the torque, or on the
+kinematic command with ``delay_signal="command"``) the continuous model uses a
+Padé approximant of ``e^{−sT}`` per delayed channel (order ``options.pade_order``; order 2:
 ``ξ̈ b + ξ̇ a + ξ = τ``, ``τ_applied = τ − 2a ξ̇``, ``a = T/2``, ``b = T²/12``), while the
 fixed-step simulator can instead apply the exact delay with a shift register on
 :attr:`ClosedLoop.core` (see :mod:`.simulate`).  Measurement noise enters through the extra
@@ -57,11 +58,14 @@ __all__ = [
     "KINEMATIC_PARAM_NAMES",
     "ESO_PARAM_NAMES",
     "OUTPUT_NAMES",
+    "DELAYED_SIGNALS",
     "pade_delay",
 ]
 
 KINEMATIC_PARAM_NAMES = ("kx", "ky", "ktheta")
 ESO_PARAM_NAMES = ("eso_beta1", "eso_beta2")
+#: Channels of the signal an actuation delay acts on (ClosedLoopOptions.delay_signal).
+DELAYED_SIGNALS = {"torque": ("tau_r", "tau_l"), "command": ("vc_v", "vc_omega", "dvc_v", "dvc_omega")}
 #: Outputs of :attr:`ClosedLoop.outputs` (in order).
 OUTPUT_NAMES = ("ref", "vc", "dvc", "tau", "tau_applied", "z2", "xt", "e")
 
@@ -91,6 +95,10 @@ class ClosedLoopOptions:
         the controller ignores the delay) or the applied, delayed one (the controller
         knows its actuator delay and replays its own past commands — a delayed-input ESO).
         Identical without delay.
+    delay_signal : {"torque", "command"}
+        What the delay acts on: the wheel torques (actuation delay, default) or the
+        kinematic command ``(V_c, V̇_c)`` on its way to the velocity controller (a drive
+        that receives velocity set-points late).
     """
 
     torque_limit: float | None = None
@@ -99,6 +107,7 @@ class ClosedLoopOptions:
     noise: float = 0.0
     use_eso: bool = True
     eso_input: str = "commanded"
+    delay_signal: str = "torque"
 
     def __post_init__(self) -> None:
         if self.torque_limit is not None:
@@ -107,20 +116,22 @@ class ClosedLoopOptions:
         object.__setattr__(self, "noise", require_nonnegative("noise", self.noise))
         if self.pade_order not in (1, 2):
             raise ModelError(f"pade_order must be 1 or 2, got {self.pade_order!r}")
+        if self.delay_signal not in DELAYED_SIGNALS:
+            raise ModelError(f"delay_signal must be 'torque' or 'command', got {self.delay_signal!r}")
         if self.eso_input not in ("commanded", "applied"):
             raise ModelError(f"eso_input must be 'commanded' or 'applied', got {self.eso_input!r}")
         if not isinstance(self.use_eso, bool):
             raise ModelError(f"use_eso must be True or False, got {self.use_eso!r}")
 
 
-def pade_delay(tau, xd, delay: float, order: int = 2):
-    """Padé approximant of a pure delay on a 2-vector.
+def pade_delay(signal, xd, delay: float, order: int = 2):
+    """Padé approximant of a pure delay on each entry of a vector signal.
 
     Parameters
     ----------
-    tau : casadi expression (2,)
-        Delay input (commanded torque).
-    xd : casadi expression (2·order,)
+    signal : casadi expression (n,)
+        Delay input (e.g. the commanded torque).
+    xd : casadi expression (n·order,)
         Delay states, per channel ``order`` consecutive entries.
     delay : float
         T > 0 [s].
@@ -129,19 +140,20 @@ def pade_delay(tau, xd, delay: float, order: int = 2):
 
     Returns
     -------
-    (tau_applied, xd_dot) : casadi expressions (2,), (2·order,)
+    (delayed, xd_dot) : casadi expressions (n,), (n·order,)
     """
     outs, rates = [], []
-    for i in range(2):
+    for i in range(signal.numel()):
+        u = signal[i]
         if order == 1:
             xi = xd[i]
-            outs.append(2.0 * xi - tau[i])
-            rates.append(2.0 / delay * (tau[i] - xi))
+            outs.append(2.0 * xi - u)
+            rates.append(2.0 / delay * (u - xi))
         else:
             a, b = 0.5 * delay, delay * delay / 12.0
             x1, x2 = xd[2 * i], xd[2 * i + 1]
-            outs.append(tau[i] - 2.0 * a * x2)
-            rates += [x2, (tau[i] - x1 - a * x2) / b]
+            outs.append(u - 2.0 * a * x2)
+            rates += [x2, (u - x1 - a * x2) / b]
     return ca.vertcat(*outs), ca.vertcat(*rates)
 
 
@@ -156,9 +168,15 @@ class ClosedLoop:
     f_noisy : casadi.Function
         ``closed_loop_noisy(x, t, p, noise[2]) -> xdot``.
     core : casadi.Function
-        ``closed_loop_core(x_core, t, p, noise, tau_applied) -> (xdot_core, tau)`` on the
-        states without delay states; the applied torque is an input (sampled delays,
-        co-simulation).
+        ``closed_loop_core(x_core, t, p, noise, delayed_in) -> (xdot_core, delayed_out)`` on
+        the states without delay states, with the delayed signal cut open (sampled delays,
+        co-simulation): for ``delay_signal="torque"`` ``delayed_out`` is the commanded torque
+        (2) and ``delayed_in`` the torque applied to the plant; for ``"command"`` they are
+        ``(v_c, ω_c, v̇_c, ω̇_c)`` (4) from the kinematic controller and as received by the
+        velocity controller.
+    core_outputs : casadi.Function
+        ``closed_loop_core_outputs(x_core, t, p, noise, delayed_in) -> outputs`` (as
+        :attr:`outputs`).
     outputs : casadi.Function
         ``closed_loop_outputs(x, t, p, noise) -> (ref[7], vc[2], dvc[2], tau[2],
         tau_applied[2], z2[2], xt[2], e[3])`` — reference, kinematic command and its
@@ -177,6 +195,7 @@ class ClosedLoop:
     f: ca.Function
     f_noisy: ca.Function
     core: ca.Function
+    core_outputs: ca.Function
     outputs: ca.Function
     state_names: tuple[str, ...]
     parameter_names: tuple[str, ...]
@@ -227,8 +246,9 @@ class ClosedLoop:
         at_rest : bool
             Start with V = 0 instead of the reference velocities (v_r, ω_r)(t0).
 
-        The ESO starts at ``z1 = V(0)``, ``z2 = 0``; controller states at their ``x0``,
-        delay states at 0.
+        The ESO starts at ``z1 = V(0)``, ``z2 = 0``; controller states at their ``x0``;
+        Padé delay states at the steady state of the delayed signal's initial value (a
+        constant history before ``t0``).
         """
         off = require_finite("initial_offset", initial_offset)
         dth = require_finite("heading_offset", heading_offset)
@@ -236,8 +256,27 @@ class ClosedLoop:
         th = r[2]
         pose = [r[0] - off * np.sin(th), r[1] + off * np.cos(th), th + dth]
         vel = [0.0, 0.0] if at_rest else [r[3], r[4]]
-        n_delay = self.n_states - self.n_core
-        return np.array([*pose, *vel, *vel, 0.0, 0.0, *self.controller.x0, *np.zeros(n_delay)])
+        core = np.array([*pose, *vel, *vel, 0.0, 0.0, *self.controller.x0])
+        if self.n_states == self.n_core:
+            return core
+        d0 = self.delayed_output(core)
+        order = self.options.pade_order
+        pade = np.zeros((d0.size, order))
+        pade[:, 0] = d0  # order 2: (ξ, ξ̇) = (u, 0); order 1: ξ = u
+        return np.concatenate([core, pade.ravel()])
+
+    @property
+    def delay_width(self) -> int:
+        """Number of channels of the delayed signal (2 torques or 4 command entries)."""
+        return self.core.numel_in(4)
+
+    def delayed_output(self, x_core, t: float | None = None, p=None) -> np.ndarray:
+        """Value of the signal entering the delay (commanded torque or ``(V_c, V̇_c)``)."""
+        t = self.t0 if t is None else t
+        p = self.p0 if p is None else p
+        x_core = np.asarray(x_core, dtype=float)[:self.n_core]
+        return np.asarray(self.core(x_core, t, p, np.zeros(2), np.zeros(self.delay_width))[1],
+                          dtype=float).ravel()
 
     def rhs(self, x, t: float, p=None) -> np.ndarray:
         """Numeric ``ẋ`` (NumPy in/out)."""
@@ -314,14 +353,14 @@ def closed_loop(config: Config | None = None, reference: Reference | str | None 
         raise ModelError(f"options must be ClosedLoopOptions, got {type(options).__name__}")
 
     plant = plant_model(config.robot)
-    nc, npc = ctrl.n_states, ctrl.n_params
-    n_core = len(STATE_NAMES) + len(ESO_STATE_NAMES) + nc
-    n_delay = 2 * options.pade_order if options.delay > 0 else 0
+    n_core = len(STATE_NAMES) + len(ESO_STATE_NAMES) + ctrl.n_states
+    width = len(DELAYED_SIGNALS[options.delay_signal])
+    n_delay = width * options.pade_order if options.delay > 0 else 0
     names_p = tuple(PARAMETER_NAMES) + KINEMATIC_PARAM_NAMES + ESO_PARAM_NAMES + ctrl.param_names
     if len(set(names_p)) != len(names_p):
         raise ModelError(f"controller {ctrl.name!r} parameter names clash with the closed loop's")
-    delay_names = tuple(f"delay_{ch}_{k + 1}" for ch in ("tau_r", "tau_l")
-                        for k in range(n_delay // 2))
+    delay_names = tuple(f"delay_{ch}_{k + 1}" for ch in DELAYED_SIGNALS[options.delay_signal]
+                        for k in range(n_delay // width))
     names_x = tuple(STATE_NAMES) + ESO_STATE_NAMES + ctrl.state_names + delay_names
     if len(set(names_x)) != len(names_x):
         raise ModelError(f"controller {ctrl.name!r} state names clash with the closed loop's")
@@ -330,54 +369,62 @@ def closed_loop(config: Config | None = None, reference: Reference | str | None 
     t = ca.SX.sym("t")
     p = ca.SX.sym("p", len(names_p))
     noise = ca.SX.sym("noise", 2)
-    tau_in = ca.SX.sym("tau_applied", 2)
-    xk = x[:n_core]
-    q, vel, z, xc = xk[0:3], xk[3:5], xk[5:9], xk[9:n_core]
-    pp, kin, beta, kc = p[0:11], p[11:14], p[14:16], p[16:]
     law, rate = _kinematic_functions()
-
     ref = reference.function(t)
     w = dist.profile.function(t)
-    y = vel * (1 + noise)
-    vc = law(q, ref, kin)
-    dvc = rate(q, y, ref, kin)
-    z_ctrl = z if options.use_eso else ca.SX.zeros(4)
-    tau_raw, xc_dot = ctrl.function(xc, y, vc, dvc, z_ctrl, kc)
-    lim = options.torque_limit
-    tau = tau_raw if lim is None else ca.fmin(ca.fmax(tau_raw, -lim), lim)
     p_nominal = ca.DM(config.robot.as_vector())
     alpha = 1.0 if config.eso.is_linear else config.eso.alpha
+    pp, kin, beta, kc = p[0:11], p[11:14], p[14:16], p[16:]
+    lim = options.torque_limit
+    on_command = options.delay_signal == "command"
 
-    def core_rate(tau_applied):
-        xdot_plant = plant.f(xk[0:5], tau_applied, pp, w)
+    def signals(xk, delayed_in=None):
+        """Every closed-loop signal for core states *xk* and the delayed signal's output."""
+        q, vel, z, xc = xk[0:3], xk[3:5], xk[5:9], xk[9:n_core]
+        y = vel * (1 + noise)
+        vc = law(q, ref, kin)
+        dvc = rate(q, y, ref, kin)
+        vc_u, dvc_u = (delayed_in[0:2], delayed_in[2:4]) if on_command and delayed_in is not None \
+            else (vc, dvc)
+        z_ctrl = z if options.use_eso else ca.SX.zeros(4)
+        tau_raw, xc_dot = ctrl.function(xc, y, vc_u, dvc_u, z_ctrl, kc)
+        tau = tau_raw if lim is None else ca.fmin(ca.fmax(tau_raw, -lim), lim)
+        tau_applied = delayed_in if (delayed_in is not None and not on_command) else tau
         tau_eso = tau if options.eso_input == "commanded" else tau_applied
         zdot = eso_rhs(z, y, control_acceleration(tau_eso, p_nominal), beta[0], beta[1], alpha,
                        config.eso.delta)
-        return ca.vertcat(xdot_plant, zdot, xc_dot)
+        xdot = ca.vertcat(plant.f(xk[0:5], tau_applied, pp, w), zdot, xc_dot)
+        out = [ref, vc, dvc, tau, tau_applied, z[2:4], plant.disturbance(xk[0:5], pp, w),
+               tracking_errors(q, ref)]
+        return xdot, ca.vertcat(vc, dvc) if on_command else tau, out
 
+    xk = x[:n_core]
     if n_delay:
-        tau_applied, xd_dot = pade_delay(tau, x[n_core:], options.delay, options.pade_order)
-        xdot = ca.vertcat(core_rate(tau_applied), xd_dot)
+        _, d_out, _ = signals(xk)  # the delayed signal never depends on its own delayed copy
+        d_in, xd_dot = pade_delay(d_out, x[n_core:], options.delay, options.pade_order)
+        xdot_core, _, outs = signals(xk, d_in)
+        xdot = ca.vertcat(xdot_core, xd_dot)
     else:
-        tau_applied = tau
-        xdot = core_rate(tau)
+        xdot, _, outs = signals(xk)
 
     f_noisy = ca.Function("closed_loop_noisy", [x, t, p, noise], [xdot],
                           ["x", "t", "p", "noise"], ["xdot"])
     f = ca.Function("closed_loop", [x, t, p], [ca.substitute(xdot, noise, ca.SX.zeros(2))],
                     ["x", "t", "p"], ["xdot"])
-    x_core = ca.SX.sym("x_core", n_core)
-    core_expr = ca.substitute([core_rate(tau_in), tau], [xk], [x_core])
-    core = ca.Function("closed_loop_core", [x_core, t, p, noise, tau_in], core_expr,
-                       ["x_core", "t", "p", "noise", "tau_applied"], ["xdot", "tau"])
-    xt = plant.disturbance(xk[0:5], pp, w)
-    outputs = ca.Function("closed_loop_outputs", [x, t, p, noise],
-                          [ref, vc, dvc, tau, tau_applied, z[2:4], xt, tracking_errors(q, ref)],
+    outputs = ca.Function("closed_loop_outputs", [x, t, p, noise], outs,
                           ["x", "t", "p", "noise"], list(OUTPUT_NAMES))
+    x_core, d_sym = ca.SX.sym("x_core", n_core), ca.SX.sym("delayed_in", width)
+    core_xdot, core_d, core_outs = signals(x_core, d_sym)
+    core_names = ["x_core", "t", "p", "noise", "delayed_in"]
+    core = ca.Function("closed_loop_core", [x_core, t, p, noise, d_sym], [core_xdot, core_d],
+                       core_names, ["xdot", "delayed_out"])
+    core_outputs = ca.Function("closed_loop_core_outputs", [x_core, t, p, noise, d_sym], core_outs,
+                               core_names, list(OUTPUT_NAMES))
 
     p0 = np.concatenate([dist.parameter_vector(config.robot),
                          [config.kinematic.kx, config.kinematic.ky, config.kinematic.ktheta],
                          [config.eso.beta1, config.eso.beta2], np.asarray(ctrl.p0, dtype=float)])
-    return ClosedLoop(f=f, f_noisy=f_noisy, core=core, outputs=outputs, state_names=names_x,
-                      parameter_names=names_p, n_core=n_core, p0=p0, reference=reference,
-                      disturbance=dist, controller=ctrl, options=options, config=config)
+    return ClosedLoop(f=f, f_noisy=f_noisy, core=core, core_outputs=core_outputs, outputs=outputs,
+                      state_names=names_x, parameter_names=names_p, n_core=n_core, p0=p0,
+                      reference=reference, disturbance=dist, controller=ctrl, options=options,
+                      config=config)

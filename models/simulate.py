@@ -9,8 +9,11 @@ Fixed step (``method="rk4"``)
     exactly at the step it starts (not a quarter step early); edges between grid points cost
     O(dt) as in any fixed-step scheme.  The measurement-noise sample is held over each step.  An
     actuation delay is exact here: the commanded torque sampled at the start of each step
-    goes through a shift register of ``D = round(delay/dt)`` steps (zero torque before
-    ``t0``); ``delay_method="pade"`` integrates the Padé model of ``ClosedLoop.f`` instead.
+    (or the kinematic command, ``delay_signal="command"``) goes through a shift register of
+    ``D = round(delay/dt)`` steps, filled at ``t0`` with the initial value (constant
+    history); only the core states and the applied value are stored per step, so memory
+    does not grow with D.  ``delay_method="pade"`` integrates the Padé model of
+    ``ClosedLoop.f`` instead.
 Accurate (``method="cvodes"``)
     CasADi's CVODES integrator on ``ClosedLoop.f`` (delay as Padé approximant; no noise),
     integrated piecewise between the jump times of the disturbance profile so that the
@@ -63,25 +66,29 @@ def rk4_step(f: ca.Function, dt: float, name: str = "rk4_step") -> ca.Function:
 
 
 def _shift_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
-    """RK4 step on ``[x_core; buffer]`` with the torque delayed by *n_shift* steps."""
-    n = loop.n_core
-    xb = ca.SX.sym("x", n + 2 * n_shift)
+    """RK4 step on ``[x_core; buffer]`` with the delayed signal shifted by *n_shift* steps.
+
+    Returns ``(x, t, p, noise) -> (x_next, y)`` with ``y = [x_core_next; applied]``, the
+    applied (delayed) value being the one used during this step.
+    """
+    n, w = loop.n_core, loop.delay_width
+    xb = ca.SX.sym("x", n + w * n_shift)
     t, p, noise = ca.SX.sym("t"), ca.SX.sym("p", loop.p0.size), ca.SX.sym("noise", 2)
     xk, buf = xb[:n], xb[n:]
-    tau_applied = buf[0:2]
-    _, tau_cmd = loop.core(xk, t, p, noise, tau_applied)
+    applied = buf[0:w]
+    _, fresh = loop.core(xk, t, p, noise, applied)
 
     def rate(xx, tt):
-        return loop.core(xx, tt, p, noise, tau_applied)[0]
+        return loop.core(xx, tt, p, noise, applied)[0]
 
     k1 = rate(xk, t)
     k2 = rate(xk + 0.5 * dt * k1, t + 0.5 * dt)
     k3 = rate(xk + 0.5 * dt * k2, t + 0.5 * dt)
     k4 = rate(xk + dt * k3, t + _END * dt)
     x_next = xk + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    out = ca.vertcat(x_next, buf[2:], tau_cmd)
-    return ca.Function("rk4_shift_step", [xb, t, p, noise], [out], ["x", "t", "p", "noise"], ["x_next"],
-                       {"cse": True})
+    out = ca.vertcat(x_next, buf[w:], fresh)
+    return ca.Function("rk4_shift_step", [xb, t, p, noise], [out, ca.vertcat(x_next, applied)],
+                       ["x", "t", "p", "noise"], ["x_next", "y"], {"cse": True})
 
 
 @dataclass(frozen=True)
@@ -91,11 +98,15 @@ class FixedStepSimulator:
     Attributes
     ----------
     chunk : casadi.Function
-        ``sim_chunk(x0, t[1×M], p, noise[2×M]) -> X[n×M]`` (states after each step).
+        ``sim_chunk(x0, t[1×M], p, noise[2×M]) -> (x_last, Y[k×M])``: the integrator state
+        after the chunk and the recorded values after each step (the states; with a shift
+        register the core states and the applied delayed signal, so the register itself is
+        never stored per step).
     step : casadi.Function
-        The single step ``(x, t, p, noise) -> x_next`` (same state as *chunk*).
+        The single step ``(x, t, p, noise) -> x_next`` (shift register: ``(x_next, y)``).
     outputs : casadi.Function
-        ``loop.outputs`` mapped over *steps_per_chunk* samples (compiled).
+        ``loop.outputs`` (``loop.core_outputs`` with a shift register) mapped over
+        *steps_per_chunk* samples (compiled).
     dt : float
     steps_per_chunk : int
     n_shift : int
@@ -139,20 +150,26 @@ def fixed_step_simulator(loop: ClosedLoop, dt: float = 1e-3, delay_method: str =
     if loop.options.delay > 0 and delay_method == "shift":
         n_shift = max(1, int(round(loop.options.delay / dt)))
         step = _shift_step(loop, dt, n_shift)
+        acc_step = step
     else:
         step = rk4_step(loop.f_noisy, dt)
+        xs_ = [ca.SX.sym(step.name_in(i), step.sparsity_in(i)) for i in range(4)]
+        nxt = step(*xs_)
+        acc_step = ca.Function("rk4_rec_step", xs_, [nxt, nxt])
     n_x = step.numel_in(0)
     m = steps_per_chunk or int(min(10_000, max(100, _CHUNK_DOUBLES // n_x)))
-    acc = step.mapaccum("sim_chunk_acc", m)
+    acc = acc_step.mapaccum("sim_chunk_acc", m, 1)
     xs, ts = ca.MX.sym("x0", n_x), ca.MX.sym("t", 1, m)
     ps, ns = ca.MX.sym("p", step.sparsity_in(2)), ca.MX.sym("noise", 2, m)
-    chunk = ca.Function("sim_chunk", [xs, ts, ps, ns], [acc(xs, ts, ca.repmat(ps, 1, m), ns)],
-                        ["x0", "t", "p", "noise"], ["X"])
+    xall, yall = acc(xs, ts, ca.repmat(ps, 1, m), ns)
+    chunk = ca.Function("sim_chunk", [xs, ts, ps, ns], [xall[:, m - 1], yall],
+                        ["x0", "t", "p", "noise"], ["x_last", "Y"])
     seconds, compiled = 0.0, False
     if compile:
         res = compile_function(chunk, directory=cache_directory)
         chunk, compiled, seconds = res.function, res.compiled, res.seconds
-    outputs = output_function(loop, m, compile=compile, cache_directory=cache_directory)
+    outputs = output_function(loop, m, compile=compile, cache_directory=cache_directory,
+                              core=n_shift > 0)
     return FixedStepSimulator(chunk=chunk, step=step, outputs=outputs, dt=float(dt), steps_per_chunk=m,
                               n_shift=n_shift, compiled=compiled, compile_seconds=seconds)
 
@@ -293,20 +310,37 @@ def _call_into(fun: ca.Function, args: list[np.ndarray], results: list[np.ndarra
 
 def _run_fixed(loop: ClosedLoop, sim: FixedStepSimulator, x0: np.ndarray, p: np.ndarray,
                n_steps: int, noise: np.ndarray | None) -> np.ndarray:
+    """States at the N+1 grid points (with a shift register: ``[x_core, applied]`` rows)."""
     m, dt, t0 = sim.steps_per_chunk, sim.dt, loop.t0
     n_chunks = -(-n_steps // m)
     total = n_chunks * m
-    out = np.zeros((total + 1, x0.size))
-    out[0] = x0
+    width = sim.chunk.size1_out(1)
+    out = np.zeros((total + 1, width))
+    x_last = np.array(x0, dtype=float)
     times = t0 + dt * np.arange(total, dtype=float)
     nz = np.zeros((total, 2))
     if noise is not None:
         nz[:noise.shape[0]] = noise
     p = np.ascontiguousarray(p, dtype=float)
+    if sim.n_shift:
+        n = loop.n_core
+        out[0, :n] = x0[:n]
+    else:
+        out[0] = x0
     for c in range(n_chunks):
         k0 = c * m
-        _call_into(sim.chunk, [out[k0], times[k0:k0 + m], p, nz[k0:k0 + m]], [out[k0 + 1:k0 + 1 + m]])
-    return out[:n_steps + 1]
+        start = x_last.copy()
+        _call_into(sim.chunk, [start, times[k0:k0 + m], p, nz[k0:k0 + m]],
+                   [x_last, out[k0 + 1:k0 + 1 + m]])
+    if not sim.n_shift:
+        return out[:n_steps + 1]
+    # y_k (row k+1) holds x_{k+1} and the value applied during step k: realign to t_k
+    n, w = loop.n_core, loop.delay_width
+    res = np.empty((n_steps + 1, n + w))
+    res[:, :n] = out[:n_steps + 1, :n]
+    res[:n_steps, n:] = out[1:n_steps + 1, n:]
+    res[n_steps, n:] = out[n_steps + 1, n:] if n_steps < total else x_last[n:n + w]
+    return res
 
 
 def _run_cvodes(loop: ClosedLoop, x0: np.ndarray, p: np.ndarray, times: np.ndarray,
@@ -339,19 +373,25 @@ def _run_cvodes(loop: ClosedLoop, x0: np.ndarray, p: np.ndarray, times: np.ndarr
 
 
 def output_function(loop: ClosedLoop, samples: int = 10_000, compile: bool = True,
-                    cache_directory: str | Path | None = None) -> ca.Function:
-    """``loop.outputs`` mapped over *samples* points (compiled unless ``compile=False``)."""
-    mapped = loop.outputs.map("sim_outputs", "serial", int(samples), [2], [])
+                    cache_directory: str | Path | None = None, core: bool = False) -> ca.Function:
+    """``loop.outputs`` (or ``loop.core_outputs`` with *core*) mapped over *samples* points.
+
+    Compiled (cached) unless ``compile=False``.
+    """
+    fun = loop.core_outputs if core else loop.outputs
+    mapped = fun.map("sim_core_outputs" if core else "sim_outputs", "serial", int(samples), [2], [])
     return compile_function(mapped, directory=cache_directory).function if compile else mapped
 
 
 def _signals(loop: ClosedLoop, fun: ca.Function, states: np.ndarray, times: np.ndarray,
-             p: np.ndarray, noise: np.ndarray | None) -> dict[str, np.ndarray]:
+             p: np.ndarray, noise: np.ndarray | None, applied: np.ndarray | None = None
+             ) -> dict[str, np.ndarray]:
+    """Evaluate the mapped outputs at every sample (chunked, zero-copy)."""
     n = times.size
     m = fun.size2_in(1)
     total = -(-n // m) * m
-    full = np.zeros((total, loop.n_states))
-    full[:n, :states.shape[1]] = states  # a shift-register run has no Padé states
+    full = np.zeros((total, fun.size1_in(0)))
+    full[:n] = states
     ts = np.full(total, times[-1])
     ts[:n] = times
     nz = np.zeros((total, 2))
@@ -359,10 +399,14 @@ def _signals(loop: ClosedLoop, fun: ca.Function, states: np.ndarray, times: np.n
         k = min(n, noise.shape[0])
         nz[:k] = noise[:k]
     p = np.ascontiguousarray(p, dtype=float)
+    args = [full, ts, None, nz]
+    if applied is not None:
+        ap = np.zeros((total, applied.shape[1]))
+        ap[:n] = applied
+        args.append(ap)
     res = [np.zeros((total, fun.size1_out(i))) for i in range(fun.n_out())]
     for k0 in range(0, total, m):
-        _call_into(fun, [full[k0:k0 + m], ts[k0:k0 + m], p, nz[k0:k0 + m]],
-                   [r[k0:k0 + m] for r in res])
+        _call_into(fun, [p if a is None else a[k0:k0 + m] for a in args], [r[k0:k0 + m] for r in res])
     return {name: r[:n] for name, r in zip(loop.outputs.name_out(), res)}
 
 
@@ -430,15 +474,16 @@ def simulate(loop: ClosedLoop, duration: float, dt: float = 1e-3, method: str = 
                             "torque_limit": loop.options.torque_limit, "use_eso": loop.options.use_eso}
     if isinstance(seed, (int, np.integer)):
         meta["seed"] = int(seed)
-    n_shift = 0
+    n_shift, applied = 0, None
     if method == "rk4":
         sim = simulator or fixed_step_simulator(loop, dt, delay_method, compile=compile)
         if not math.isclose(sim.dt, dt):
             raise ModelError(f"simulator was built for dt={sim.dt:g}, not {dt:g}")
         n_shift = sim.n_shift
-        if n_shift:
-            start = np.concatenate([x0[:loop.n_core], np.zeros(2 * n_shift)])
-            states = _run_fixed(loop, sim, start, p, n_steps, noise)[:, :loop.n_core]
+        if n_shift:  # constant history before t0: the register starts full of the initial value
+            history = np.tile(loop.delayed_output(x0, loop.t0, p), n_shift)
+            rec = _run_fixed(loop, sim, np.concatenate([x0[:loop.n_core], history]), p, n_steps, noise)
+            states, applied = rec[:, :loop.n_core], rec[:, loop.n_core:]
         else:
             states = _run_fixed(loop, sim, x0, p, n_steps, noise)
         meta.update(compiled=sim.compiled, compile_seconds=sim.compile_seconds)
@@ -453,18 +498,14 @@ def simulate(loop: ClosedLoop, duration: float, dt: float = 1e-3, method: str = 
         out_fun = sim.outputs
     else:
         out_fun = output_function(loop, min(times.size, 10_000), compile=compile)
-    sig = _signals(loop, out_fun, states, times, p, noise)
-    torques = sig["tau_applied"]
+    sig = _signals(loop, out_fun, states, times, p, noise, applied)
     if n_shift:
-        torques = np.zeros_like(sig["tau"])
-        torques[n_shift:] = sig["tau"][:-n_shift]
-        meta["delay"] = n_shift * dt
-        meta["delay_method"] = "shift"
+        meta.update(delay=n_shift * dt, delay_method="shift")
     elif loop.options.delay > 0:
-        meta["delay"] = loop.options.delay
-        meta["delay_method"] = f"pade{loop.options.pade_order}"
+        meta.update(delay=loop.options.delay, delay_method=f"pade{loop.options.pade_order}")
     else:
         meta["delay"] = 0.0
+    meta["delay_signal"] = loop.options.delay_signal
     from .metrics import tracking_metrics
 
     edges = loop.disturbance.profile.edges_until(times[-1])
@@ -472,5 +513,5 @@ def simulate(loop: ClosedLoop, duration: float, dt: float = 1e-3, method: str = 
                                edges=edges, commands=sig["vc"])
     names = loop.state_names[:states.shape[1]]
     return SimulationResult(t=times, states=states, state_names=names, refs=sig["ref"],
-                            commands=sig["vc"], torques=torques, torque_commands=sig["tau"],
+                            commands=sig["vc"], torques=sig["tau_applied"], torque_commands=sig["tau"],
                             z2=sig["z2"], xt=sig["xt"], errors=sig["e"], metrics=metrics, meta=meta)

@@ -95,7 +95,7 @@ def test_delay_100ms_shift_register_is_exact_and_tracks():
     res = simulate(loop, 20.0, dt=1e-3, initial_offset=0.5)
     assert res.meta["delay"] == pytest.approx(0.1) and res.meta["delay_method"] == "shift"
     assert res.states.shape[1] == loop.n_core
-    np.testing.assert_array_equal(res.torques[:100], 0.0)
+    np.testing.assert_array_equal(res.torques[:100], np.tile(res.torque_commands[0], (100, 1)))
     np.testing.assert_allclose(res.torques[100:], res.torque_commands[:-100], rtol=0, atol=0)
     assert res.metrics.position_error_final < 0.02
     assert res.metrics.overshoot_percent > 0.0
@@ -103,6 +103,22 @@ def test_delay_100ms_shift_register_is_exact_and_tracks():
     assert pade.states.shape[1] == loop.n_states and pade.meta["delay_method"] == "pade2"
     assert pade.metrics.position_error_final < 0.02
     assert abs(pade.metrics.overshoot_percent - res.metrics.overshoot_percent) < 10.0
+
+
+def test_command_delay_keeps_paper_gains_stable():
+    """A 100 ms delay of the velocity set-point (not the torque) leaves the inner loop intact."""
+    opts = ClosedLoopOptions(delay=0.1, delay_signal="command")
+    loop = closed_loop(PAPER, "line", "constant", options=opts)
+    assert loop.delay_width == 4 and loop.n_states == loop.n_core + 8
+    res = simulate(loop, 20.0, dt=1e-3, initial_offset=0.5)
+    assert res.metrics.position_error_final < 0.01 and res.metrics.overshoot_percent > 0.0
+    pade = simulate(loop, 20.0, dt=1e-3, initial_offset=0.5, delay_method="pade")
+    assert pade.metrics.position_error_final < 0.01
+    assert abs(pade.metrics.overshoot_percent - res.metrics.overshoot_percent) < 5.0
+    cv = simulate(loop, 5.0, dt=1e-2, method="cvodes", initial_offset=0.5)
+    np.testing.assert_allclose(cv.states[:, :9], pade.states[:5001:10, :9], rtol=0, atol=1e-3)  # friction switch, see above
+    no_delay = simulate(closed_loop(PAPER, "line", "constant"), 20.0, dt=1e-3, initial_offset=0.5)
+    assert res.metrics.overshoot_percent > no_delay.metrics.overshoot_percent
 
 
 def test_paper_dynamic_gain_is_unstable_with_100ms_delay():

@@ -45,6 +45,17 @@ def test_track_text_output_with_noise_and_delay(cli):
                "--delay", "0.01")
     assert proc.returncode == 0, proc.stderr
     assert "position error max" in proc.stdout and "overshoot" in proc.stdout
+    proc = cli("track", "--reference", "line", "--duration", "10", "--delay", "0.1",
+               "--delay-signal", "command", "--initial-offset", "0.5", "--json")
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    assert data["delay"] == pytest.approx(0.1) and data["delay_signal"] == "command"
+    assert 0.0 < data["overshoot_percent"] < 100.0
+
+
+def test_track_unstable_delay_fails_with_exit_1(cli):
+    proc = cli("track", "--reference", "line", "--duration", "5", "--delay", "0.1")
+    assert proc.returncode == 1 and "diverged" in proc.stderr
 
 
 def _bad_file(tmp_path, name, **changes):

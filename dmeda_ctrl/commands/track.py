@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="multiplicative uniform noise on the measured velocities (e.g. 0.2)")
     parser.add_argument("--delay", type=float, default=0.0, metavar="SECONDS",
                         help="actuation delay [s] (exact shift register with --method rk4)")
+    parser.add_argument("--delay-signal", choices=("torque", "command"), default="torque",
+                        help="what --delay acts on: the wheel torques (default) or the kinematic "
+                             "velocity command on its way to the velocity controller")
     parser.add_argument("--torque-limit", type=float, default=None, metavar="NM",
                         help="wheel torque saturation [N·m] (default: none)")
     parser.add_argument("--eso-beta1", type=float, default=None, metavar="B1", help="ESO gain β1")
@@ -126,14 +129,15 @@ def run(args: argparse.Namespace) -> int:
     if duration is None:
         duration = reference.duration if reference.duration else _DEFAULT_DURATION
     options = ClosedLoopOptions(torque_limit=args.torque_limit, delay=args.delay, noise=args.noise,
-                                use_eso=not args.no_eso)
+                                use_eso=not args.no_eso, delay_signal=args.delay_signal)
     loop = closed_loop(config, reference, disturbance_from_spec(args.disturbance), controller, options)
     result = simulate(loop, duration, dt=args.dt, method=args.method, seed=args.seed,
                       initial_offset=args.initial_offset)
     payload = dict(result.metrics.to_dict())
     payload.update(controller=args.controller, reference=reference.name, disturbance=args.disturbance,
                    duration=float(duration), dt=args.dt, method=args.method, seed=args.seed,
-                   noise=args.noise, delay=result.meta.get("delay", 0.0), eso_beta1=config.eso.beta1,
+                   noise=args.noise, delay=result.meta.get("delay", 0.0), delay_signal=args.delay_signal,
+                   eso_beta1=config.eso.beta1,
                    eso_beta2=config.eso.beta2, use_eso=not args.no_eso,
                    initial_offset=args.initial_offset, compiled=result.meta.get("compiled"))
     if args.plot:
