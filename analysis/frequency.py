@@ -23,6 +23,7 @@ from dmeda_ctrl.errors import AnalysisError
 __all__ = [
     "FrequencyResponse",
     "frequency_response",
+    "evaluate",
     "default_grid",
     "bode_figure",
     "nyquist_figure",
@@ -76,6 +77,19 @@ class FrequencyResponse:
         return {"omega": self.omega, "magnitude_db": self.magnitude_db, "phase_deg": self.phase_deg}
 
 
+def evaluate(sys: Any, omega: np.ndarray) -> np.ndarray:
+    """G(jω) of a SISO system on *omega*, vectorised (batched solves for state-space models)."""
+    w = np.asarray(omega, dtype=float).ravel()
+    if hasattr(sys, "A") and hasattr(sys, "B"):
+        A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+        if A.size == 0:
+            return np.full(w.shape, complex(D.ravel()[0]))
+        M = 1j * w[:, None, None] * np.eye(A.shape[0])[None] - A[None]
+        x = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (w.size,) + B.shape))
+        return (C[None] @ x)[:, 0, 0] + D.ravel()[0]
+    return np.asarray(sys(1j * w), dtype=complex).ravel()
+
+
 def frequency_response(sys: Any, omega: Sequence[float] | None = None) -> FrequencyResponse:
     """Evaluate a SISO python-control system on *omega* (default :func:`default_grid`)."""
     w = default_grid() if omega is None else np.asarray(omega, dtype=float).ravel()
@@ -83,7 +97,7 @@ def frequency_response(sys: Any, omega: Sequence[float] | None = None) -> Freque
         raise AnalysisError("frequencies must be finite and > 0")
     if getattr(sys, "ninputs", 1) != 1 or getattr(sys, "noutputs", 1) != 1:
         raise AnalysisError("frequency_response is SISO; select one input/output first")
-    return FrequencyResponse(omega=w, response=np.asarray(sys(1j * w), dtype=complex).ravel())
+    return FrequencyResponse(omega=w, response=evaluate(sys, w))
 
 
 def _new(figsize=(8.0, 5.0), rows=1, cols=1, **kw):

@@ -31,6 +31,7 @@ from dmeda_ctrl.config import Config, ESOGains, default_config
 from dmeda_ctrl.errors import AnalysisError
 
 from .error_models import tracking_error_loop
+from .frequency import evaluate
 from .linearise import linearise
 from .stability import StabilityResult, stability
 
@@ -56,11 +57,11 @@ def peak_gain(sys, omega: np.ndarray) -> tuple[float, float]:
     """Peak of |G(jω)| over the grid, refined by a local search; returns (peak, frequency)."""
     from scipy.optimize import minimize_scalar
 
-    mag = np.abs(sys(1j * omega)).ravel()
+    mag = np.abs(evaluate(sys, omega))
     k = int(np.argmax(mag))
     lo, hi = omega[max(k - 1, 0)], omega[min(k + 1, omega.size - 1)]
     if hi > lo:
-        res = minimize_scalar(lambda lw: -abs(complex(np.squeeze(sys(1j * 10 ** lw)))),
+        res = minimize_scalar(lambda lw: -abs(evaluate(sys, np.array([10 ** lw]))[0]),
                               bounds=(math.log10(lo), math.log10(hi)), method="bounded",
                               options={"xatol": 1e-10})
         if -res.fun > mag[k]:
@@ -112,7 +113,7 @@ def _reduce(sys, tol: float = 1e-9):
 
 
 def _crossing_bandwidth(sys, omega: np.ndarray, level: float, rising: bool) -> float:
-    mag = np.abs(sys(1j * omega)).ravel()
+    mag = np.abs(evaluate(sys, omega))
     idx = np.nonzero(mag >= level)[0] if rising else np.nonzero(mag < level)[0]
     if idx.size == 0 or idx[0] == 0:
         return math.nan

@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 
 from dmeda_ctrl.config import ESOGains
 from dmeda_ctrl.errors import AnalysisError
@@ -242,7 +241,7 @@ def square_wave_error_linear(beta1: float, beta2: float,
         seg = _expm2_apply(A, tau, state)
         ts.append(t0 + tau)
         es.append(seg[:, 1])
-        state = scipy.linalg.expm(A * (t1 - t0)) @ state
+        state = _expm2_apply(A, np.array([t1 - t0]), state)[0]
     t = np.concatenate(ts)
     e = np.concatenate(es)
     mask = spec.outside_windows(t)

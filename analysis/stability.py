@@ -179,7 +179,12 @@ def stability(model: Any, tol: float = 1e-9, lyapunov: bool = True) -> Stability
     osc = np.abs(ev.imag) > scale
     min_damping = float(zeta[osc].min()) if np.any(osc) else 1.0
     settle = 4.0 / abs(sa) if verdict == "stable" else math.inf
-    lyap = lyapunov_check(A) if lyapunov else None
+    if not lyapunov:
+        lyap = None
+    elif verdict == "stable":
+        lyap = lyapunov_check(A)
+    else:  # no quadratic Lyapunov function exists for a non-Hurwitz A
+        lyap = LyapunovResult(P=None, min_eigenvalue=math.nan, certified=False, residual=math.inf)
     names = tuple(getattr(model, "state_names", ()) or ())
     return StabilityResult(eigenvalues=ev, natural_frequencies=mag, damping_ratios=zeta, time_constants=tc,
                            verdict=verdict, spectral_abscissa=sa, settling_time_2pct=settle,

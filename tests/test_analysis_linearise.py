@@ -1,0 +1,223 @@
+"""Exact linearisation: known-answer poles, finite-difference cross-checks, linear vs nonlinear."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import casadi as ca
+import numpy as np
+import pytest
+import scipy.linalg
+from scipy.integrate import solve_ivp
+
+from dmeda_ctrl.analysis.error_models import (
+    kinematic_error_function,
+    kinematic_error_model,
+    straight_line_kinematic_poles,
+    tracking_error_loop,
+    tracking_error_model,
+)
+from dmeda_ctrl.analysis.linearise import finite_difference_jacobians, linearise, linearise_along
+from dmeda_ctrl.analysis.stability import lyapunov_check, stability
+from dmeda_ctrl.config import ESOGains, KinematicGains, default_config
+from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.models.eso import eso_model
+from dmeda_ctrl.models.plant import plant_model
+
+
+def _eso_point():
+    return {"z": np.zeros(4), "y": np.zeros(2), "u": np.zeros(2)}
+
+
+def _sorted(p):
+    p = np.asarray(p, dtype=complex)
+    return p[np.lexsort((p.imag, p.real))]
+
+
+@pytest.mark.parametrize("beta1,beta2", [(160.0, 110.0), (10.0, 5.0), (3.0, 40.0), (1e3, 2e4)])
+def test_linearised_eso_poles_are_roots_of_characteristic_polynomial(beta1, beta2):
+    lin = linearise(eso_model(ESOGains(beta1, beta2)).f, _eso_point(), states="z", inputs=("y", "u"))
+    assert lin.A.shape == (4, 4) and lin.B.shape == (4, 4)
+    expected = _sorted(np.roots([1.0, beta1, beta2]))
+    for ch in (0, 1):  # per channel: states (z1_i, z2_i) = (ch, ch + 2)
+        idx = [ch, ch + 2]
+        got = _sorted(np.linalg.eigvals(lin.A[np.ix_(idx, idx)]))
+        np.testing.assert_allclose(got, expected, rtol=1e-9, atol=0)
+    # the two channels do not couple
+    assert lin.A[0, 1] == 0 and lin.A[2, 1] == 0 and lin.A[1, 0] == 0
+
+
+@pytest.mark.parametrize("w", [0.5, 20.0, 40.0, 300.0])
+def test_bandwidth_parameterisation_gives_double_pole(w):
+    lin = linearise(eso_model(ESOGains.from_bandwidth(w)).f, _eso_point(), states="z", inputs=("y", "u"))
+    sub = lin.A[np.ix_([0, 2], [0, 2])]
+    # characteristic polynomial (s + w)^2 exactly; eigenvalues of a double pole are only
+    # accurate to ~sqrt(eps), so they are compared with a looser tolerance
+    np.testing.assert_allclose(np.poly(sub), [1.0, 2 * w, w * w], rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.eigvals(sub), [-w, -w], rtol=1e-6)
+
+
+def test_statespace_has_named_signals():
+    lin = linearise(eso_model().f, _eso_point(), states="z", inputs=("y", "u"),
+                    state_names=("z1_v", "z1_omega", "z2_v", "z2_omega"))
+    sys = lin.to_statespace()
+    assert sys.state_labels == ["z1_v", "z1_omega", "z2_v", "z2_omega"]
+    assert sys.input_labels == ["y[0]", "y[1]", "u[0]", "u[1]"]
+    assert sys.nstates == 4
+
+
+@pytest.mark.parametrize("v_ref", [0.2, 0.5, 1.0, 2.0])
+def test_straight_line_kinematic_poles_known_answer(v_ref):
+    gains = KinematicGains()
+    lin = kinematic_error_model(gains, v_ref)
+    expected = _sorted(np.concatenate(([-gains.kx], np.roots([1.0, v_ref * gains.ktheta, v_ref ** 2 * gains.ky]))))
+    np.testing.assert_allclose(_sorted(lin.eigenvalues), expected, rtol=1e-9)
+    np.testing.assert_allclose(_sorted(straight_line_kinematic_poles(gains, v_ref)), expected, rtol=1e-12)
+
+
+def test_kinematic_error_model_is_heading_invariant_and_matches_rotating_frame_form():
+    g = KinematicGains(kx=1.5, ky=20.0, ktheta=4.0)
+    vr, wr = 0.5, 0.25
+    A0 = kinematic_error_model(g, vr, wr, heading=0.0).A
+    A1 = kinematic_error_model(g, vr, wr, heading=2.3).A
+    np.testing.assert_allclose(A0, A1, atol=1e-12)
+    expected = np.array([[-g.kx, wr, 0.0], [-wr, 0.0, vr], [0.0, -vr * g.ky, -vr * g.ktheta]])
+    np.testing.assert_allclose(A0, expected, atol=1e-12)
+
+
+def test_plant_jacobians_match_finite_differences():
+    plant = plant_model()
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        x = np.array([*rng.normal(size=2), rng.uniform(-3, 3), rng.uniform(0.05, 1.0), rng.uniform(0.05, 0.5)])
+        point = {"x": x, "u": rng.normal(size=2), "p": plant.p0, "w": rng.normal(size=5)}
+        lin = linearise(plant.f, point, states="x", inputs=("u", "w"))
+        A, B = finite_difference_jacobians(plant.f, point, states="x", inputs=("u", "w"), step=1e-7)
+        np.testing.assert_allclose(lin.A, A, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(lin.B, B, rtol=1e-6, atol=1e-6)
+
+
+def test_fal_eso_and_tracking_loop_jacobians_match_finite_differences():
+    eso = eso_model(ESOGains(40.0, 400.0, alpha=0.5, delta=0.01))
+    point = {"z": np.array([0.6, 0.1, -0.3, 0.2]), "y": np.array([0.5, 0.0]), "u": np.array([0.2, -0.1])}
+    lin = linearise(eso.f, point, states="z", inputs=("y", "u"))  # |e| = 0.1 > delta: power branch
+    A, B = finite_difference_jacobians(eso.f, point, states="z", inputs=("y", "u"), step=1e-7)
+    np.testing.assert_allclose(lin.A, A, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(lin.B, B, rtol=1e-6, atol=1e-6)
+    loop = tracking_error_loop()
+    x = loop.x0 + np.array([0.01, -0.02, 0.03, 0.05, 0.1, 0.0, 0.0, 0.1, -0.1])
+    point = {"x": x, "w": np.zeros(5)}
+    lin = linearise(loop.f, point, states="x", inputs=("w",))
+    A, B = finite_difference_jacobians(loop.f, point, states="x", inputs=("w",), step=1e-7)
+    np.testing.assert_allclose(lin.A, A, rtol=1e-5, atol=1e-5 * np.abs(lin.A).max())
+
+
+def test_fal_eso_linear_zone_poles():
+    g = ESOGains(160.0, 110.0, alpha=0.5, delta=0.01)
+    lin = linearise(eso_model(g).f, _eso_point(), states="z", inputs=("y", "u"))
+    got = _sorted(np.linalg.eigvals(lin.A[np.ix_([0, 2], [0, 2])]))
+    np.testing.assert_allclose(got, _sorted(np.roots([1.0, 160.0, g.linear_zone_beta2])), rtol=1e-9)
+
+
+def test_kinematic_linear_response_matches_nonlinear_for_small_errors():
+    f = kinematic_error_function(KinematicGains(), 0.5)
+    lin = kinematic_error_model(KinematicGains(), 0.5)
+    t = np.linspace(0.0, 4.0, 41)
+
+    def discrepancy(e0):
+        sol = solve_ivp(lambda _t, e: np.asarray(f(e, np.zeros(2))).ravel(), (0, 4), e0, t_eval=t,
+                        rtol=1e-12, atol=1e-16)
+        linear = np.array([scipy.linalg.expm(lin.A * tk) @ e0 for tk in t])
+        return np.abs(sol.y.T - linear).max()
+
+    e0 = np.array([1e-3, -2e-3, 1e-3])
+    big, small = discrepancy(e0), discrepancy(e0 / 10)
+    # state tolerance: within 2 % of the initial error at |e0| = 2 mm ...
+    assert big < 0.02 * np.abs(e0).max()
+    # ... and the remainder is second order: 10x smaller errors -> ~100x smaller discrepancy
+    assert 1 / 200 < small / big < 1 / 50
+
+
+def test_full_loop_linear_model_matches_models_simulation_for_small_offset():
+    from dmeda_ctrl.models.closed_loop import closed_loop
+    from dmeda_ctrl.models.simulate import simulate
+
+    config = default_config()
+    lin = tracking_error_model(config)
+    loop = closed_loop(config, reference="line")
+    offset = 1e-5  # keeps |omega| well inside the friction linear zone v_s = 0.01
+    x0 = loop.x0(initial_offset=offset)
+    x0[7:9] = tracking_error_loop(config).x0[7:9]  # ESO starts on the steady-state disturbance
+    res = simulate(loop, 6.0, dt=1e-2, method="cvodes", x0=x0, rtol=1e-10, atol=1e-14)
+    dx0 = np.zeros(9)
+    dx0[1] = -offset  # left offset -> e_y = -offset
+    predicted = np.array([scipy.linalg.expm(lin.A * tk) @ dx0 for tk in res.t - res.t[0]])
+    err = np.abs(res.errors[:, 1] - predicted[:, 1]).max()
+    assert np.abs(res.errors[:, 1]).max() > 0.5 * offset
+    assert err < 0.02 * offset, f"linear vs nonlinear lateral error differ by {err:.3g} m"
+
+
+def test_world_frame_closed_loop_linearisation_is_time_invariant_and_agrees():
+    from dmeda_ctrl.models.closed_loop import closed_loop
+
+    config = default_config()
+    loop = closed_loop(config, reference="line")
+    steady = tracking_error_loop(config).x0
+
+    def point(t):
+        x = np.array([0.5 * t, 0.0, 0.0, 0.5, 0.0, 0.5, 0.0, steady[7], steady[8]])
+        return {"x": x, "t": t, "p": loop.p0}
+
+    tv = linearise_along(loop.f, [1.0, 3.0, 7.5], point, states="x", inputs=())
+    assert tv.is_time_invariant(1e-9)
+    ev_world = _sorted(tv.models[0].eigenvalues)
+    ev_error = _sorted(tracking_error_model(config).eigenvalues)
+    np.testing.assert_allclose(ev_world, ev_error, rtol=1e-7, atol=1e-7)
+
+
+def test_stability_verdicts_and_lyapunov():
+    stable = stability(kinematic_error_model(KinematicGains(), 0.5))
+    assert stable.verdict == "stable" and stable.lyapunov.certified
+    unstable = stability(kinematic_error_model(KinematicGains(), -0.5))  # reversing: unstable, not a crash
+    assert unstable.verdict == "unstable" and not unstable.stable
+    assert not lyapunov_check(kinematic_error_model(KinematicGains(), -0.5)).certified
+    marginal = stability(np.array([[0.0, 1.0], [0.0, 0.0]]))
+    assert marginal.verdict == "marginal"
+    s = stability(np.array([[-1.0, 2.0], [-2.0, -1.0]]))
+    np.testing.assert_allclose(s.damping_ratios, 1 / np.sqrt(5))
+    np.testing.assert_allclose(s.natural_frequencies, np.sqrt(5))
+    assert s.settling_time_2pct == pytest.approx(4.0)
+
+
+def test_full_loop_with_friction_small_signal_instability_band_is_reported():
+    # a mid-range ESO bandwidth lags the linearised yaw friction: unstable, reported as such
+    st = stability(tracking_error_model(eso=ESOGains.from_bandwidth(5.0)), lyapunov=False)
+    assert st.verdict == "unstable" and st.spectral_abscissa > 0
+    cfg = default_config()
+    cfg0 = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, friction=(0.0, 0.0, 0.0)))
+    st0 = stability(tracking_error_model(cfg0, eso=ESOGains.from_bandwidth(5.0)), lyapunov=False)
+    assert st0.verdict == "stable"  # without friction: separation, kinematic poles + ESO + K_f poles
+    expected = np.concatenate((straight_line_kinematic_poles(cfg0.kinematic, 0.5), [-5, -5, -5, -5, -100, -100]))
+    np.testing.assert_allclose(np.sort(st0.eigenvalues.real), np.sort(expected.real), rtol=1e-5, atol=1e-6)
+
+
+def test_linearise_rejects_bad_requests():
+    f = eso_model().f
+    with pytest.raises(AnalysisError, match="misses input"):
+        linearise(f, {"z": np.zeros(4), "y": np.zeros(2)}, states="z", inputs=("y",))
+    with pytest.raises(AnalysisError, match="unknown input"):
+        linearise(f, {**_eso_point(), "q": 1.0}, states="z", inputs=("y",))
+    with pytest.raises(AnalysisError, match="not finite"):
+        linearise(f, {**_eso_point(), "y": [np.nan, 0.0]}, states="z", inputs=("y",))
+    with pytest.raises(AnalysisError, match="needs 2 values"):
+        linearise(f, {**_eso_point(), "y": [0.0]}, states="z", inputs=("y",))
+    with pytest.raises(AnalysisError, match="no input 'x'"):
+        linearise(f, _eso_point(), states="x", inputs=("y",))
+    with pytest.raises(AnalysisError, match="casadi.Function"):
+        linearise(lambda x: x, {}, states="x")
+    with pytest.raises(AnalysisError, match="at least one"):
+        linearise_along(f, [], lambda t: _eso_point(), states="z")
+    with pytest.raises(AnalysisError, match="not the size"):
+        xs = ca.SX.sym("x", 2)
+        g = ca.Function("g", [xs], [xs[0]], ["x"], ["y"])
+        linearise(g, {"x": [0, 0]}, states="x", inputs=())
