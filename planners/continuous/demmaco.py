@@ -9,16 +9,21 @@ binomial crossover with P_cr, factor coefficients adapting with the iteration co
 Pheromone = a Gaussian model learned from the ants
     ACO_R samples each ant around a guide drawn from the ranked solution archive with
     rank-kernel weights ω_l ∝ exp(−(l−1)²/(2q²k²)).  Here the kernel weights rank the
-    ants of an iteration and deposit them into a *model* N(m, σ² C): the mean m is the
-    ω-weighted recombination of the best ants, and C is the pheromone *field* — it
-    evaporates and is reinforced, C ← (1 − ρ_μ − ρ_1) C + ρ_μ Σ ω_l y_l y_lᵀ + ρ_1 p pᵀ,
-    with y_l = (x_l − m_old)/σ the successful steps and p an evolution path (the rank-one
-    "trail" of consecutive mean moves).  Sampling in the eigenframe of C makes the colony
-    rotation invariant (axis-aligned ACO_R is not, which is what hurts it on the
-    non-separable Schwefel 1.2).  The deposit rates ρ are those of CMA-ES (Hansen 2016)
-    scaled by ``deposit_gain`` (> 1: the colony learns the landscape faster than CMA-ES's
-    conservative defaults; that is the only reason it can beat CMA-ES at 25 000
-    evaluations).  The global step σ follows cumulative step-size adaptation.
+    best half of the model ants of an iteration and deposit them into a *model*
+    N(m, σ² C): the mean m is the ω-weighted recombination of those ants, and C is the
+    pheromone *field* — it evaporates and is reinforced,
+    C ← (1 − ρ_μ − ρ_1) C + ρ_μ Σ ω_l y_l y_lᵀ + ρ_1 p pᵀ − ρ_− Σ ω_l⁻ ỹ_l ỹ_lᵀ,
+    with y_l = (x_l − m_old)/σ the successful steps, p an evolution path (the rank-one
+    "trail" of consecutive mean moves) and a *negative* deposit from the worst half
+    (steps ỹ rescaled to Mahalanobis length √D; weight ``negative`` × ρ_μ).  Sampling in
+    the eigenframe of C makes the colony rotation invariant (axis-aligned ACO_R is not,
+    which is what hurts it on the non-separable Schwefel 1.2).  The global step σ follows
+    cumulative step-size adaptation.  In plain terms, this model part *is* the CMA-ES
+    update (Hansen 2016, with the active/negative update of Jastrebski & Arnold 2006) with
+    its learning rates multiplied by ``deposit_gain`` (default 3; total bounded by
+    ``deposit_max`` so low dimensions stay stable) and λ = ``ants`` — the faster
+    pheromone learning is what lets it beat CMA-ES's conservative defaults at a
+    25 000-evaluation budget on the paper's D = 30 functions.
 MMAS bounds
     The pheromone is clamped: every eigenvalue of C lies in [τ_min, τ_max] with
     τ_max = max eig and τ_min = τ_max / ``condition_max``, and σ·√eig is kept within
@@ -29,11 +34,12 @@ DE hybrid
     A share of the ants is produced by DE/current-to-pbest/1 with binomial crossover
     (JADE, Zhang & Sanderson 2009) over the elite solution archive: v = x_i + F(x_pbest − x_i)
     + F(x_r1 − x_r2), u_j = v_j if rand < P_cr (or j = j_rand) else x_ij, with F and P_cr
-    drawn around SHADE success-history means (Tanabe & Fukunaga 2013).  The share of DE ants
-    adapts to the two operators' success rates (each in [``de_share_min``,
-    ``de_share_max``]).
+    drawn around SHADE success-history means (Tanabe & Fukunaga 2013).  The DE share
+    (in [``de_share_min``, ``de_share_max``] = [0.05, 0.25]) follows the two operators'
+    rates of ants that improve on the archive best.  The DE ants help most on the noisy,
+    separable Quartic; the model ants on the rotated Schwefel 1.2.
 Factor coefficients with the iteration count (paper Fig. 3)
-    The p of p-best and the ACO_R locality q shrink linearly with the fraction of the
+    The p of p-best and the kernel locality q shrink linearly with the fraction of the
     budget used (exploration early, exploitation late).
 
 The elite archive (size ``archive``) keeps the best solutions ever evaluated; the result is
@@ -96,7 +102,7 @@ class DEMMACOOptions:
     archive: int | None = None
     q_start: float = 0.3
     q_end: float = 0.2
-    deposit_gain: float = 4.0
+    deposit_gain: float = 3.0
     deposit_max: float = 0.3
     sigma0: float = 0.3
     sigma_min: float = 1e-300
