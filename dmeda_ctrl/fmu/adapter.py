@@ -108,8 +108,7 @@ class FMUAdapter:
             raise
         except Exception as exc:  # noqa: BLE001 - FMPy raises bare Exceptions / OSError
             raise self._fail("instantiation", exc) from None
-        self._set_fn = self._fmu.fmi3SetFloat64 if self.fmi3 else self._fmu.fmi2SetReal
-        self._get_fn = self._fmu.fmi3GetFloat64 if self.fmi3 else self._fmu.fmi2GetReal
+        self._bind_raw()
         try:
             if start_values:
                 buf = _Buffer(list(start_values))
@@ -128,6 +127,28 @@ class FMUAdapter:
             raise
         except Exception as exc:  # noqa: BLE001
             raise self._fail("initialisation", exc) from None
+
+    def _bind_raw(self) -> None:
+        """Raw ctypes entry points for the per-step calls (status checked by :meth:`_ok`)."""
+        f = self._fmu._functions
+        pre = "fmi3" if self.fmi3 else "fmi2"
+        self._c = self._fmu.component
+        self._set_fn = f["fmi3SetFloat64" if self.fmi3 else "fmi2SetReal"]
+        self._get_fn = f["fmi3GetFloat64" if self.fmi3 else "fmi2GetReal"]
+        if self.interface == "ME":
+            self._set_time = f[f"{pre}SetTime"]
+            self._set_x = f[f"{pre}SetContinuousStates"]
+            self._get_dx = f["fmi3GetContinuousStateDerivatives" if self.fmi3 else "fmi2GetDerivatives"]
+        else:
+            self._do_step = f[f"{pre}DoStep"]
+            if self.fmi3:
+                self._flags = [ctypes.c_bool() for _ in range(3)]
+                self._last = ctypes.c_double()
+
+    def _ok(self, status: int, what: str) -> None:
+        if status > 1:  # OK or Warning
+            last = f": {self.messages[-1]}" if self.messages else ""
+            raise FMUError(f"{self.handle.path.name}: {what} returned status {status}{last}")
 
     def _settle_events(self) -> None:
         for _ in range(100):
@@ -160,27 +181,30 @@ class FMUAdapter:
         if buf.n == 0:
             return
         if self.fmi3:
-            self._set_fn(self._fmu.component, buf.vr, buf.n, buf.values, buf.n)
+            self._ok(self._set_fn(self._c, buf.vr, buf.n, buf.values, buf.n), "fmi3SetFloat64")
         else:
-            self._set_fn(self._fmu.component, buf.vr, buf.n, buf.values)
+            self._ok(self._set_fn(self._c, buf.vr, buf.n, buf.values), "fmi2SetReal")
 
     def get(self, buf: _Buffer) -> np.ndarray:
         """Read the FMU values into ``buf.view`` (returned)."""
         if buf.n == 0:
             return buf.view
         if self.fmi3:
-            self._get_fn(self._fmu.component, buf.vr, buf.n, buf.values, buf.n)
+            self._ok(self._get_fn(self._c, buf.vr, buf.n, buf.values, buf.n), "fmi3GetFloat64")
         else:
-            self._get_fn(self._fmu.component, buf.vr, buf.n, buf.values)
+            self._ok(self._get_fn(self._c, buf.vr, buf.n, buf.values), "fmi2GetReal")
         return buf.view
 
     # ---- Co-Simulation ----------------------------------------------------------------
     def do_step(self, t: float, h: float) -> None:
         """Advance a Co-Simulation FMU from *t* by *h*."""
-        try:
-            self._fmu.doStep(t, h)
-        except Exception as exc:  # noqa: BLE001
-            raise self._fail(f"doStep at t={t:g}", exc) from None
+        if self.fmi3:
+            ev, term, early = self._flags
+            status = self._do_step(self._c, t, h, True, ctypes.byref(ev), ctypes.byref(term),
+                                   ctypes.byref(early), ctypes.byref(self._last))
+        else:
+            status = self._do_step(self._c, t, h, 1)
+        self._ok(status, f"doStep at t={t:g}")
 
     # ---- Model Exchange ---------------------------------------------------------------
     def read_states(self) -> np.ndarray:
@@ -190,16 +214,13 @@ class FMUAdapter:
 
     def set_continuous(self, t: float, x: np.ndarray) -> None:
         """Set time and continuous states of an ME FMU."""
-        self._fmu.setTime(t)
+        self._ok(self._set_time(self._c, t), "setTime")
         self.x_view[:] = x
-        self._fmu.setContinuousStates(self._x, self.n_states)
+        self._ok(self._set_x(self._c, self._x, self.n_states), "setContinuousStates")
 
     def get_derivatives(self) -> np.ndarray:
         """ẋ of an ME FMU at the time/states/inputs last set, into :attr:`dx_view`."""
-        if self.fmi3:
-            self._fmu.getContinuousStateDerivatives(self._dx, self.n_states)
-        else:
-            self._fmu.getDerivatives(self._dx, self.n_states)
+        self._ok(self._get_dx(self._c, self._dx, self.n_states), "get derivatives")
         return self.dx_view
 
     def derivatives(self, t: float, x: np.ndarray) -> np.ndarray:

@@ -259,7 +259,7 @@ def _run(loop, handle, fmu, ctrl_fun, names, start, x0, p, need_w, n_steps, h, c
                 _advance_me_zoh(fmu, t, h)
             xc = xc + h * xc_dot
         meas = fmu.get(meas_buf).copy()
-        if not (np.all(np.isfinite(meas)) and np.all(np.isfinite(xc))):
+        if not math.isfinite(float(meas.sum()) + float(xc.sum())):
             raise SimulationError(f"co-simulation diverged at t = {t + h:.6g} s")
         states[k + 1, :5] = meas
         states[k + 1, 5:] = xc
