@@ -99,3 +99,13 @@ def test_track_bad_reference_files_exit_2(cli, tmp_path):
     proc = cli("track", "--reference", str(nan))
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
     assert "'v'[1] is not finite" in proc.stderr
+
+
+def test_track_bad_config_file_exits_2(cli, tmp_path):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("[robot]\nmass = -20.0\n")
+    proc = cli("track", "--config", str(cfg), "--duration", "1")
+    assert proc.returncode == 2 and "mass must be > 0" in proc.stderr
+    cfg.write_text("[eso]\nbeta1 = nan\nbeta2 = 1.0\n")
+    proc = cli("track", "--config", str(cfg), "--duration", "1")
+    assert proc.returncode == 2 and "beta1 must be finite" in proc.stderr
