@@ -1,1 +1,45 @@
-"""dmeda_ctrl.planners: grid maps, A*, MMAS, DE-MMACO, baselines, trajectories, continuous optimisers."""
+"""dmeda_ctrl.planners: grid maps, A*, MMAS, DE-MMACO, baselines, trajectories, continuous optimisers.
+
+Discrete planning (one interface for every algorithm)::
+
+    from dmeda_ctrl.planners import load_map, PlanningProblem, planner
+    grid = load_map("arena.map")
+    result = planner("de-mmaco").solve(PlanningProblem(grid, (1, 11), (30, 40)), seed=0)
+    result.length, result.smoothed_length, result.path
+
+Modules: :mod:`.grid` (GridMap), :mod:`.mapio` (readers/writers, scenarios), :mod:`.astar`,
+:mod:`.antwalk` (compiled ant walks), :mod:`.mmas`, :mod:`.demmaco`, :mod:`.iaco`,
+:mod:`.psorrt`, :mod:`.postprocess`, :mod:`.trajectory`, :mod:`.replanning`, :mod:`.plot`,
+:mod:`.benchmark`, :mod:`.demo_stage`; continuous optimisers in :mod:`.continuous`.
+The names below are imported lazily so ``import dmeda_ctrl.planners`` stays cheap.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "GridMap": "grid", "grid_map": "grid", "octile_distance": "grid",
+    "load_map": "mapio", "save_map": "mapio", "read_scenario": "mapio", "ScenarioProblem": "mapio",
+    "PlanningProblem": "base", "PlanResult": "base", "Planner": "base", "Termination": "base",
+    "PLANNERS": "base", "planner": "base", "HEURISTICS": "base",
+    "astar_search": "astar", "cost_to_go": "astar",
+    "trajectory_from_path": "trajectory", "save_reference_json": "trajectory", "TrajectoryResult": "trajectory",
+    "replan_dynamic": "replanning", "ReplanningResult": "replanning",
+    "plot_paths": "plot",
+    "random_grid_benchmark": "benchmark", "movingai_benchmark": "benchmark", "grid3d_benchmark": "benchmark",
+    "replanning_benchmark": "benchmark", "run_scenarios": "benchmark",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
