@@ -157,7 +157,7 @@ def pade_delay(signal, xd, delay: float, order: int = 2):
     return ca.vertcat(*outs), ca.vertcat(*rates)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ClosedLoop:
     """A frozen closed loop: named CasADi Functions plus its layout and defaults.
 

@@ -91,7 +91,7 @@ def _shift_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
                        ["x", "t", "p", "noise"], ["x_next", "y"], {"cse": True})
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class FixedStepSimulator:
     """A compiled chunk of fixed RK4 steps of one closed loop.
 
@@ -174,7 +174,7 @@ def fixed_step_simulator(loop: ClosedLoop, dt: float = 1e-3, delay_method: str =
                               n_shift=n_shift, compiled=compiled, compile_seconds=seconds)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SimulationResult:
     """Time series and metrics of one closed-loop simulation.
 
