@@ -78,13 +78,15 @@ def numpy_closed_loop_rhs(t: float, s: np.ndarray, c: PaperLoopConstants) -> np.
                      z2v - c.b1 * e1 + acc_v, z2w - c.b1 * e2 + acc_w, -c.b2 * e1, -c.b2 * e2])
 
 
-def _best(fn, repeats: int) -> tuple[float, Any]:
-    best, out = math.inf, None
+def _best(fn, repeats: int) -> tuple[float, Any, float]:
+    """Minimum wall time, last result and minimum CPU (process) time over *repeats* calls."""
+    best, best_cpu, out = math.inf, math.inf, None
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         out = fn()
         best = min(best, time.perf_counter() - start)
-    return best, out
+        best_cpu = min(best_cpu, time.process_time() - cpu)
+    return best, out, best_cpu
 
 
 def speed_benchmark(duration: float = 60.0, dt: float = 1e-3, quick: bool = False,
@@ -131,8 +133,9 @@ def speed_benchmark(duration: float = 60.0, dt: float = 1e-3, quick: bool = Fals
         sim = fixed_step_simulator(loop, dt, cache_directory=fresh)
         cached_s = time.perf_counter() - start
     x0, p = loop.x0(), loop.p0
-    integ_s, states = _best(lambda: _run_fixed(loop, sim, x0, p, n_steps, None), repeats)
-    simulate_s, _ = _best(lambda: simulate(loop, duration, dt=dt, simulator=sim), max(1, repeats // 2))
+    integ_s, states, integ_cpu = _best(lambda: _run_fixed(loop, sim, x0, p, n_steps, None), repeats)
+    simulate_s, _, simulate_cpu = _best(lambda: simulate(loop, duration, dt=dt, simulator=sim),
+                                        max(1, repeats // 2))
 
     ivp_T = min(duration, 10.0) if quick else duration
     consts = PaperLoopConstants(config)
@@ -166,6 +169,7 @@ def speed_benchmark(duration: float = 60.0, dt: float = 1e-3, quick: bool = Fals
         "duration_s": duration, "dt": dt, "steps": n_steps, "cores": os.cpu_count(),
         "compiled": sim.compiled, "compile_s": compile_s, "load_cached_s": cached_s,
         "compiled_integration_s": integ_s, "compiled_simulate_s": simulate_s,
+        "compiled_integration_cpu_s": integ_cpu, "compiled_simulate_cpu_s": simulate_cpu,
         "realtime_factor": duration / integ_s, "goal_s": duration / 1000.0,
         "goal_met": bool(integ_s <= duration / 1000.0),
         "solve_ivp_s": ivp_s, "solve_ivp_extrapolated": ivp_T < duration,
