@@ -210,3 +210,16 @@ def test_cs_fmu_runs_inside_fmpy_container_fmu():
     assert inside["x"][-1] == pytest.approx(alone["x"][-1], abs=1e-12)
     assert np.max(np.abs(inside["v"] - alone["v"])) < 1e-12
     assert abs(alone["v"][-1]) > 1.0
+
+
+def test_controller_function_with_command_delay_signal_at_zero_delay():
+    """delay_signal="command" without delay: the master's controller equals the loop's."""
+    from dmeda_ctrl.fmu.master import controller_function, cosimulate
+    from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
+    from dmeda_ctrl.models.simulate import simulate
+
+    loop = closed_loop(reference="circle", options=ClosedLoopOptions(delay_signal="command"))
+    assert controller_function(loop).numel_out(0) == 2
+    res = cosimulate(cache.plant_fmu(3), loop, duration=1.0, step=1e-3, coupling="stage")
+    native = simulate(loop, 1.0, 1e-3, method="rk4")
+    assert np.max(np.abs(res.states - native.states)) < 1e-10

@@ -77,7 +77,12 @@ def controller_function(loop) -> ca.Function:
     nc = loop.n_core - len(_STATES)
     xc, meas = ca.SX.sym("xc", nc), ca.SX.sym("meas", len(_STATES))
     t, p = ca.SX.sym("t"), ca.SX.sym("p", loop.p0.size)
-    xdot, tau = loop.core(ca.vertcat(meas, xc), t, p, ca.SX.zeros(2), ca.SX.zeros(2))
+    xk, noise = ca.vertcat(meas, xc), ca.SX.zeros(2)
+    # without delay the signal received equals the signal sent (torque or kinematic command)
+    _, sent = loop.core(xk, t, p, noise, ca.SX.zeros(loop.core.size1_in(4)))
+    xdot, _ = loop.core(xk, t, p, noise, sent)
+    outs = loop.core_outputs(xk, t, p, noise, sent)
+    tau = outs[list(loop.core_outputs.name_out()).index("tau")]
     return ca.Function("cosim_controller", [xc, meas, t, p], [tau, xdot[len(_STATES):]],
                        ["xc", "meas", "t", "p"], ["tau", "xc_dot"])
 
