@@ -1,17 +1,80 @@
-"""``dmeda bench``: placeholder registration; the owning issue replaces this module."""
+"""``dmeda bench``: reproduce the paper's Table 1, Figs. 7–11 and Table 2 (plus performance suites).
+
+Examples::
+
+    dmeda bench all --out bench-out                  # full budgets, 20 repeats, 2 local processes
+    dmeda bench all --quick --out /tmp/bench-quick   # every experiment with tiny budgets
+    dmeda bench table2 --runs 5 --seed 3 --out t2
+    dmeda bench fig10 --executor dask --scheduler tcp://10.0.0.5:8786 --out f10
+
+The folder gets ``summary.md``, ``index.html`` (self-contained), the figures
+(``fig7_convergence.png`` …), ``tables/*.csv``, ``raw/*_runs.csv`` and ``results.json``;
+it is replaced atomically when the run succeeds.
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
 
-from ..errors import DmedaError
+HELP = "reproduce the paper's tables and figures (Table 1, Figs. 7-11, Table 2) beside the paper's numbers"
 
-HELP = "bench (under construction)"
+CHOICES = ("all", "table1", "table2", "fig7", "fig8", "fig9", "fig10", "fig11", "speed", "planning", "fmu")
+
+__all__ = ["HELP", "CHOICES", "add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``dmeda bench``."""
+    parser.add_argument("experiments", nargs="+", choices=CHOICES, metavar="EXPERIMENT",
+                        help=f"one or more of {', '.join(CHOICES)}")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced atomically)")
+    parser.add_argument("--quick", action="store_true", help="tiny budgets (smoke test of every experiment)")
+    parser.add_argument("--runs", type=int, default=None, metavar="N",
+                        help="repeats per experiment (default: the paper's 20; quick: 3)")
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="master seed (default 0)")
+    parser.add_argument("--workers", type=int, default=2, metavar="N",
+                        help="local worker processes (default 2; 1 = serial)")
+    parser.add_argument("--executor", choices=("process", "dask"), default="process",
+                        help="process: local pool (default); dask: a dask.distributed cluster")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="dask scheduler address (with --executor dask)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
+def _text(run) -> str:
+    lines = [f"dmeda bench: {', '.join(r.name for r in run.results)} in {run.seconds:.1f} s -> {run.out}"]
+    for r in run.results:
+        lines.append(f"  {r.name:<9} {r.seconds:7.1f} s  {r.title}")
+    lines.append(f"summary: {run.out / 'summary.md'}   html: {run.out / 'index.html'}")
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
-    raise DmedaError("dmeda bench is not available in this build yet")
+    """Run the selected experiments and write the report folder."""
+    from ..analysis.bench.experiments import run_bench
+    from ..analysis.bench.runner import Executor
+    from ..cli import emit
+    from ..errors import ConfigError
+
+    if args.seed < 0:
+        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
+    if args.runs is not None and args.runs < 2:
+        raise ConfigError(f"--runs must be >= 2, got {args.runs}")
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    if args.executor == "dask" and not args.scheduler:
+        raise ConfigError("--executor dask needs --scheduler ADDRESS")
+    if args.scheduler and args.executor != "dask":
+        raise ConfigError("--scheduler needs --executor dask")
+    show = not args.json and sys.stderr.isatty()
+
+    def progress(name: str) -> None:
+        if show:
+            print(f"[dmeda bench] {name} ...", file=sys.stderr, flush=True)
+
+    with Executor(args.executor, args.workers, args.scheduler, progress=show) as ex:
+        result = run_bench(args.experiments, args.out, quick=args.quick, runs=args.runs, seed=args.seed,
+                           executor=ex, progress=progress)
+    emit(args, result.to_dict(), lambda: _text(result))
+    return 0

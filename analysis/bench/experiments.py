@@ -1,0 +1,139 @@
+"""The experiment registry of ``dmeda bench`` and :func:`run_bench` (runs, writes the folder)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Callable
+
+from dmeda_ctrl.errors import ConfigError
+
+from . import exp_control, exp_planning
+from .results import BenchContext, ExperimentResult, Table
+from .runner import Executor
+
+__all__ = ["EXPERIMENTS", "ALL", "table2", "run_bench", "BenchRun"]
+
+
+def table2(ctx: BenchContext) -> ExperimentResult:
+    """Table 2: control rows (5 controller columns) + planning rows (planner columns)."""
+    crow, craw, cnotes = exp_control.table2_control(ctx)
+    prow, ptim, praw, pnotes = exp_planning.table2_planning(ctx)
+    res = ExperimentResult("table2", f"Table 2 — practical performance ({ctx.repeats()} repeats, mean ± std, "
+                           "Wilcoxon signed-rank p)",
+                           [Table("table2_control", "Table 2, control rows (columns: controllers; p vs DME-DA)",
+                                  crow),
+                            Table("table2_planning", "Table 2, planning rows (columns: planners; p vs DE-MMACO)",
+                                  prow),
+                            Table("table2_timing", "Table 2, time and memory rows (columns: planners)", ptim,
+                                  timing=True)],
+                           raw=[{"part": "control", **r} for r in craw] + [{"part": "planning", **r} for r in praw])
+    res.notes += cnotes + pnotes
+    res.notes += _table2_verdicts(crow, prow)
+    return res
+
+
+def _table2_verdicts(crow: list[dict], prow: list[dict]) -> list[str]:
+    out = []
+    by = {(r["row"], r["column"]): r for r in crow}
+    for key, label in (("square_wave_error", "square-wave error"), ("noise_error", "noise error")):
+        d = by.get((key, "DME-DA"))
+        if d is None:
+            continue
+        others = [r for (k, _), r in by.items() if k == key and r["column"] in ("PSO-GA-PID", "ACO-NN", "GA-SMC")]
+        better = [r["column"] for r in others if r["mean"] is not None and d["mean"] is not None
+                  and r["mean"] == r["mean"] and r["mean"] < d["mean"]]
+        if better:
+            out.append(f"NOT reproduced ({label}): {', '.join(better)} beat DME-DA on the mean "
+                       f"(DME-DA {d['ours']}).")
+        else:
+            out.append(f"Reproduced in direction ({label}): DME-DA {d['ours']} is best among the four columns.")
+    g = {(r["row"], r["column"]): r for r in prow}
+    de = g.get(("path_growth", "de-mmaco"))
+    if de is not None:
+        out.append(f"Path growth: DE-MMACO {de['ours']} % over A* (paper 5.2 ± 0.12 %).")
+    return out
+
+
+#: name -> experiment function (order = the order of ``all``).
+EXPERIMENTS: dict[str, Callable[[BenchContext], ExperimentResult]] = {
+    "table1": exp_planning.table1,
+    "fig7": exp_planning.fig7,
+    "fig8": exp_planning.fig8,
+    "fig9": exp_control.fig9,
+    "fig10": exp_control.fig10,
+    "fig11": exp_control.fig11,
+    "table2": table2,
+    "speed": exp_planning.speed,
+    "planning": exp_planning.planning,
+    "fmu": exp_planning.fmu,
+}
+ALL = tuple(EXPERIMENTS)
+
+
+class BenchRun:
+    """Outcome of :func:`run_bench`: results per experiment, output folder, wall time."""
+
+    def __init__(self, out: Path, results: list[ExperimentResult], seconds: float, settings: dict[str, Any]):
+        self.out = out
+        self.results = results
+        self.seconds = seconds
+        self.settings = settings
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON summary (for ``--json``)."""
+        return {"out": str(self.out), "seconds": self.seconds, "settings": self.settings,
+                "experiments": {r.name: {"title": r.title, "seconds": r.seconds, "figures": r.figures,
+                                         "tables": [t.name for t in r.tables], "notes": r.notes}
+                                for r in self.results}}
+
+
+def run_bench(experiments: Sequence[str], out: str | Path, quick: bool = False, runs: int | None = None,
+              seed: int = 0, executor: Executor | None = None, progress=None) -> BenchRun:
+    """Run *experiments* and write the report folder *out* atomically.
+
+    Parameters
+    ----------
+    experiments : sequence of str
+        Names from :data:`EXPERIMENTS` (or ``"all"``).
+    out : path
+        Output folder (replaced as a whole when everything succeeded).
+    quick, runs, seed
+        Tiny budgets / repeats override / master seed.
+    executor : Executor, optional
+        Where tasks run (default: serial in this process).
+    progress : callable, optional
+        ``progress(name)`` called before each experiment.
+    """
+    from dmeda_ctrl.io import atomic_directory
+
+    from .report import write_report
+
+    names: list[str] = []
+    for e in experiments:
+        for n in (ALL if e == "all" else (e,)):
+            if n not in EXPERIMENTS:
+                raise ConfigError(f"unknown experiment {n!r}; choose from all, {', '.join(ALL)}")
+            if n not in names:
+                names.append(n)
+    if runs is not None and (isinstance(runs, bool) or not isinstance(runs, int) or runs < 2):
+        raise ConfigError(f"--runs must be an integer >= 2, got {runs!r}")
+    settings = {"experiments": names, "quick": quick, "runs": runs, "seed": seed,
+                "executor": executor.kind if executor else "serial",
+                "workers": executor.workers if executor else 1}
+    t0 = time.perf_counter()
+    results = []
+    with atomic_directory(out) as tmp:
+        ctx = BenchContext(out=Path(tmp), quick=quick, runs=runs, seed=seed, executor=executor,
+                           workers=settings["workers"])
+        for n in names:
+            if progress is not None:
+                progress(n)
+            start = time.perf_counter()
+            res = EXPERIMENTS[n](ctx)
+            res.seconds = time.perf_counter() - start
+            results.append(res)
+        seconds = time.perf_counter() - t0
+        write_report(Path(tmp), results, settings, seconds)
+    return BenchRun(Path(out), results, seconds, settings)

@@ -1,0 +1,132 @@
+"""Figures of ``dmeda bench``, named after the paper's (pyplot-free, written atomically)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["fig8_figure", "fig9_figure", "fig10_figure", "fig11_figure"]
+
+_COLOURS = {"dme-da": "C0", "dme-da-paper-eso": "C5", "pso-ga-pid": "C1", "aco-nn": "C2", "ga-smc": "C3"}
+
+
+def _figure(width: float, height: float, ncols: int = 1, nrows: int = 1):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height))
+    axes = fig.subplots(nrows, ncols, squeeze=False)
+    return fig, axes
+
+
+def _save(fig, path: Path) -> None:
+    from dmeda_ctrl.models.plots import save_figure
+
+    fig.tight_layout()
+    save_figure(fig, path, dpi=100)
+
+
+def _series(runs: list[dict], scenario: str) -> dict[str, dict[str, np.ndarray]]:
+    out = {}
+    for r in runs:
+        if r["scenario"] == scenario and "series" in r:
+            out[r["controller"]] = {k: np.asarray(v, dtype=float) for k, v in r["series"].items()}
+    return out
+
+
+def fig9_figure(runs: list[dict], path: Path, labels: dict[str, str]) -> None:
+    """Paths on the line and the circle, and the position error over time."""
+    fig, ax = _figure(13, 4.2, 3)
+    for col, scenario in enumerate(("fig9_line", "fig9_circle")):
+        data = _series(runs, scenario)
+        a = ax[0, col]
+        first = next(iter(data.values()), None)
+        if first is not None:
+            a.plot(first["x_r"], first["y_r"], "k--", lw=1.2, label="reference")
+        for c, s in data.items():
+            a.plot(s["x"], s["y"], color=_COLOURS.get(c), lw=1, label=labels.get(c, c))
+            if scenario == "fig9_circle":
+                ax[0, 2].semilogy(s["t"], np.maximum(s["position_error"], 1e-6), color=_COLOURS.get(c), lw=1,
+                                  label=labels.get(c, c))
+        a.set_title("(a) straight line, 0.5 m offset" if col == 0 else "(b) circle R = 2 m")
+        a.set_xlabel("x [m]")
+        a.set_ylabel("y [m]")
+        a.set_aspect("equal", adjustable="datalim")
+        a.grid(alpha=0.3)
+    ax[0, 0].legend(fontsize=7)
+    ax[0, 2].set_title("circle: position error")
+    ax[0, 2].set_xlabel("t [s]")
+    ax[0, 2].set_ylabel("|p − p_r| [m]")
+    ax[0, 2].grid(alpha=0.3, which="both")
+    _save(fig, path)
+
+
+def fig10_figure(runs: list[dict], path: Path, labels: dict[str, str]) -> None:
+    """Disturbance estimates against the true x_t (v channel), and the estimation error."""
+    fig, ax = _figure(12, 6.5, 1, 2)
+    data = _series(runs, "fig10_square")
+    first = next(iter(data.values()), None)
+    if first is not None:
+        ax[0, 0].plot(first["t"], first["xt_v"], "k", lw=2, alpha=0.5, label="true x_t (v)")
+    for c, s in data.items():
+        if "d_hat_v" not in s:
+            continue
+        ax[0, 0].plot(s["t"], s["d_hat_v"], color=_COLOURS.get(c), lw=1, label=labels.get(c, c))
+        ax[1, 0].semilogy(s["t"], np.maximum(np.abs(s["d_hat_v"] - s["xt_v"]), 1e-6), color=_COLOURS.get(c), lw=1,
+                          label=labels.get(c, c))
+    ax[1, 0].axhline(0.5, color="k", ls=":", lw=1, label="paper DME-DA bound 0.5")
+    ax[0, 0].set_ylabel("disturbance on v [m/s²]")
+    ax[0, 0].set_title("Fig. 10: square-wave disturbance estimation")
+    ax[1, 0].set_ylabel("|d̂ − x_t| [m/s²]")
+    ax[1, 0].set_xlabel("t [s]")
+    for a in ax[:, 0]:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7, loc="upper right")
+    _save(fig, path)
+
+
+def fig11_figure(runs: list[dict], path: Path, labels: dict[str, str]) -> None:
+    """Linear and angular velocity against the reference."""
+    fig, ax = _figure(12, 4.2, 2)
+    data = _series(runs, "fig11_velocity")
+    first = next(iter(data.values()), None)
+    if first is not None:
+        ax[0, 0].plot(first["t"], first["v_r"], "k--", lw=1.2, label="reference")
+        ax[0, 1].plot(first["t"], first["omega_r"], "k--", lw=1.2, label="reference")
+    for c, s in data.items():
+        ax[0, 0].plot(s["t"], s["v"], color=_COLOURS.get(c), lw=1, label=labels.get(c, c))
+        ax[0, 1].plot(s["t"], s["omega"], color=_COLOURS.get(c), lw=1, label=labels.get(c, c))
+    ax[0, 0].set_title("(a) linear velocity")
+    ax[0, 0].set_ylabel("v [m/s]")
+    ax[0, 1].set_title("(b) angular velocity")
+    ax[0, 1].set_ylabel("ω [rad/s]")
+    for a in ax[0]:
+        a.set_xlabel("t [s]")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    _save(fig, path)
+
+
+def fig8_figure(run: dict[str, Any], path: Path) -> None:
+    """Paths of DE-MMACO, IACO, PSO-RRT (and A*) on the Fig. 8 map."""
+    from dmeda_ctrl.planners.benchmark import random_connected_grid
+
+    size, density = run["size"], run["density"]
+    grid, _ = random_connected_grid((size, size), density, np.random.default_rng(run["map_seed"]))
+    names = [n for n in ("de-mmaco", "iaco", "pso-rrt", "astar") if n in run["results"]]
+    fig, ax = _figure(4 * len(names), 4.2, len(names))
+    for a, n in zip(ax[0], names):
+        r = run["results"][n]
+        a.imshow(grid.blocked, cmap="Greys", origin="upper", interpolation="nearest")
+        if r["path"]:
+            p = np.asarray(r["path"], dtype=float)
+            a.plot(p[:, 0], p[:, 1], "r-", lw=1.5)
+        a.plot([0], [0], "go")
+        a.plot([size - 1], [size - 1], "b*", ms=10)
+        ratio = r["ratio_to_astar"]
+        a.set_title(f"{n}: L = {r['length']:.2f}" + (f" ({ratio:.3f}× A*)" if ratio else "") if r["found"]
+                    else f"{n}: not found", fontsize=9)
+        a.set_xticks([])
+        a.set_yticks([])
+    _save(fig, path)
