@@ -258,3 +258,27 @@ def test_export_compiler_failure_is_fmuerror_and_leaves_nothing(tmp_path, monkey
     with pytest.raises(FMUError, match="C compiler false failed"):
         export_plant_fmu(tmp_path / "a.fmu")
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("fmi", [3, 2])
+def test_sources_rebuild_with_fmpy_cmake(tmp_path, fmi):
+    """The shipped sources (buildDescription / SourceFiles) rebuild an equivalent binary."""
+    import shutil
+
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake not installed")
+    from fmpy import simulate_fmu
+    from fmpy.build import build_platform_binary
+
+    src = cache.plant_fmu(fmi)
+    folder = tmp_path / "unzipped"
+    with zipfile.ZipFile(src) as zf:
+        zf.extractall(folder)
+    shutil.rmtree(folder / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(folder, build_dir=tmp_path / "build")
+    starts = {"tau_r": 1.0, "tau_l": 0.9, "v": 0.2}
+    rebuilt = simulate_fmu(str(folder), stop_time=1.0, output_interval=0.01, start_values=starts)
+    shipped = simulate_fmu(str(src), stop_time=1.0, output_interval=0.01, start_values=starts)
+    for name in STATES:
+        assert np.allclose(rebuilt[name], shipped[name], rtol=0, atol=1e-12)

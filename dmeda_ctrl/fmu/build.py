@@ -22,7 +22,7 @@ import casadi as ca
 from dmeda_ctrl.errors import FMUError, FMUInputError
 from dmeda_ctrl.io import atomic_path
 
-from .description import instantiation_token, model_description_xml
+from .description import MAIN_SOURCE, build_description_xml, instantiation_token, model_description_xml
 from .spec import ModelSpec
 
 __all__ = ["ExportResult", "export_spec", "fmi_header_dir", "find_compiler", "platform_folder",
@@ -32,7 +32,7 @@ __all__ = ["ExportResult", "export_spec", "fmi_header_dir", "find_compiler", "pl
 DEFAULT_FIXED_STEP = 1e-3
 
 _C_DIR = Path(__file__).with_name("c")
-_WRAPPERS = {3: "fmi3_me.c", 2: "fmi2_cs.c"}
+_WRAPPERS = MAIN_SOURCE
 
 
 @dataclass(frozen=True)
@@ -151,6 +151,8 @@ def generate_sources(spec: ModelSpec, fmi: int, folder: Path, token: str, fixed_
     shutil.copy(_C_DIR / "dmeda_core.h", folder / "dmeda_core.h")
     main = folder / _WRAPPERS[fmi]
     shutil.copy(_C_DIR / _WRAPPERS[fmi], main)
+    if fmi == 3:
+        (folder / "buildDescription.xml").write_text(build_description_xml(spec))
     return main
 
 

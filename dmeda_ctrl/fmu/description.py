@@ -16,7 +16,10 @@ from xml.sax.saxutils import quoteattr
 from .._version import __version__
 from .spec import ModelSpec
 
-__all__ = ["model_description_xml", "instantiation_token"]
+__all__ = ["model_description_xml", "instantiation_token", "build_description_xml", "MAIN_SOURCE"]
+
+#: The one translation unit to compile (it includes the generated code) per FMI version.
+MAIN_SOURCE = {3: "fmi3_me.c", 2: "fmi2_cs.c"}
 
 
 def instantiation_token(spec: ModelSpec, fmi: int, fixed_step: float) -> str:
@@ -100,7 +103,11 @@ def _fmi2(spec: ModelSpec, token: str, fixed_step: float) -> str:
                  numberOfEventIndicators="0") + ">",
              "  <CoSimulation " + _attrs(
                  modelIdentifier=spec.identifier, canHandleVariableCommunicationStepSize="true",
-                 canGetAndSetFMUstate="true", canSerializeFMUstate="true") + "/>",
+                 canGetAndSetFMUstate="true", canSerializeFMUstate="true") + ">",
+             "    <SourceFiles>",
+             f'      <File name="{MAIN_SOURCE[2]}"/>',
+             "    </SourceFiles>",
+             "  </CoSimulation>",
              "  <DefaultExperiment " + _attrs(startTime=_fmt(spec.start_time), stopTime=_fmt(spec.stop_time),
                                               tolerance="1e-06", stepSize=_fmt(fixed_step)) + "/>",
              "  <ModelVariables>"]
@@ -134,3 +141,16 @@ def model_description_xml(spec: ModelSpec, fmi: int, token: str, fixed_step: flo
     raise ValueError(f"fmi must be 2 or 3, got {fmi!r}")
 
 
+
+
+def build_description_xml(spec: ModelSpec) -> str:
+    """``sources/buildDescription.xml`` of an FMI 3.0 FMU (lets importers rebuild the binary)."""
+    return "\n".join([
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        '<fmiBuildDescription fmiVersion="3.0">',
+        f'  <BuildConfiguration modelIdentifier="{spec.identifier}">',
+        '    <SourceFileSet language="C99">',
+        f'      <SourceFile name="{MAIN_SOURCE[3]}"/>',
+        "    </SourceFileSet>",
+        "  </BuildConfiguration>",
+        "</fmiBuildDescription>", ""])
