@@ -10,6 +10,7 @@ embedded as base64 PNG (no external files needed), written atomically.
 
 from __future__ import annotations
 
+import base64
 import dataclasses
 import math
 import os
@@ -119,6 +120,7 @@ def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ES
     if rec.gains not in choices.values():
         choices[f"this study's recommendation (ω_o = {rec.bandwidth:g})"] = rec.gains
     choices["fal α=0.5, δ=0.01 with paper β"] = ESOGains(160.0, 110.0, alpha=0.5, delta=0.01)
+    simulated_rows = set(choices) if not quick else {"paper (β1=160, β2=110)"}
     if analysed not in choices.values():
         choices["analysed (config)"] = analysed
     if other not in choices.values():
@@ -127,7 +129,8 @@ def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ES
     rows, summary = [], {}
     for label, g in choices.items():
         a = analyse_observer(g, sample_time=1e-3, square_wave=spec)
-        sim = simulated_square_wave_error(g, config, duration=duration)[0] if simulate_square else None
+        sim = (simulated_square_wave_error(g, config, duration=duration)[0]
+               if simulate_square and label in simulated_rows else None)
         tl = stability(tracking_error_model(config, eso=g), lyapunov=False)
         rows.append({"label": label, "beta1": _fmt(g.beta1), "beta2": _fmt(g.beta2), "alpha": _fmt(g.alpha),
                      "beta2_eff": _fmt(a.beta2), "poles": _pole_text(a.poles), "zeta": _fmt(a.damping, 3),
@@ -163,11 +166,11 @@ def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ES
         "residual_2s": _fmt(paper.square_wave.max_outside_windows / (2 * spec.amplitude) * 100, 3),
         "sq": _fmt(paper.square_wave.max_outside_windows, 3), "edge": _fmt(2 * spec.amplitude)}
     # sweep
-    ws = np.geomspace(1.0, 300.0, 8 if quick else 16)
+    ws = np.geomspace(1.0, 300.0, 7 if quick else 16)
     sw = observer_sweep(ws, square_wave=spec)
     loop_zeta = [stability(tracking_error_model(config, eso=ESOGains.from_bandwidth(float(w))),
                            lyapunov=False).min_damping for w in ws]
-    sim_ws = np.array([2.0, 5.0, 10.0, 20.0, 50.0, 100.0]) if not quick else np.array([5.0, 20.0])
+    sim_ws = np.array([2.0, 5.0, 10.0, 20.0, 50.0, 100.0]) if not quick else np.zeros(0)
     sims = [simulated_square_wave_error(ESOGains.from_bandwidth(float(w)), config, duration=duration)[0]
             .max_outside_windows for w in sim_ws] if simulate_square else []
     paper_sim = summary["paper (β1=160, β2=110)"]["square_wave_error_max_simulated"]
@@ -197,7 +200,7 @@ def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ES
     fig = fq.sweep_figure(ws, curves, marks, linear_panels=("tracking loop: smallest damping ratio",),
                           floor={"square-wave error outside 2 s windows [m/s²]": 1e-9}, xlabel="ω_o [rad/s] (paper's gains at ω_n = √β2)",
                           title="ESO gain study: speed vs noise (bandwidth parameterisation β1=2ω_o, β2=ω_o²)")
-    if sims:
+    if sims or paper_sim:
         ax = fig.axes[2]
         ax.loglog(sim_ws, np.maximum(sims, 1e-9), "s", mfc="none", label="nonlinear simulation")
         if paper_sim:
@@ -212,7 +215,7 @@ def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ES
     if simulate_square:
         from .observer_sim import residual_oscillation
 
-        osc_ws = (5.0, 10.0, 20.0, rec.bandwidth) if not quick else (10.0, rec.bandwidth)
+        osc_ws = (5.0, 10.0, 20.0, rec.bandwidth) if not quick else (10.0,)
         osc = []
         for w in dict.fromkeys(osc_ws):
             g = ESOGains.from_bandwidth(float(w))
@@ -360,15 +363,17 @@ def write_report(out_dir: str | os.PathLike[str], config: Config | None = None, 
     out = Path(out_dir)
     config = config or default_config()
     data = build_report_data(config, eso, quick, simulate_square)
-    images = {name: fq.figure_base64(fig) for name, fig in data.figures.items()}
+    dpi = 80 if quick else 110
+    pngs = {name: fq.figure_png(fig, dpi=dpi) for name, fig in data.figures.items()}
+    images = {name: "data:image/png;base64," + base64.b64encode(b).decode("ascii") for name, b in pngs.items()}
     ctx = dict(data.context, images=images, generated=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
                quick=quick)
     html = _render(ctx)
     files = [atomic_write_text(out / "report.html", html)]
     files.append(atomic_write_text(out / "summary.json", dumps_json(data.summary, indent=1)))
     if png:
-        for name, fig in data.figures.items():
-            files.append(atomic_write_bytes(out / f"{name}.png", fq.figure_png(fig)))
+        for name, b in pngs.items():
+            files.append(atomic_write_bytes(out / f"{name}.png", b))
     return ReportResult(html=files[0], files=tuple(files), summary=data.summary, seconds=time.perf_counter() - t0)
 
 
