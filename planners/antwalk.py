@@ -35,35 +35,48 @@ from .grid import GridMap
 __all__ = ["heuristic_log_eta", "Colony", "walk_ants", "evaporate_deposit", "deposit_many"]
 
 
+@njit(cache=True)
+def _log_eta_kernel(nbr, cost, h, mode, epsilon, out):
+    """mode 0: log 1/d; 1: log 1/(d + h_j); 2: log 1/(max(d + h_j - h_i, 0) + eps); -inf if impossible."""
+    n, n_dirs = nbr.shape
+    for i in range(n):
+        for k in range(n_dirs):
+            j = nbr[i, k]
+            if j < 0:
+                out[i, k] = -np.inf
+            elif mode == 0:
+                out[i, k] = -math.log(cost[k])
+            elif mode == 1:
+                out[i, k] = -math.log(cost[k] + h[j])
+            else:
+                if h[j] == np.inf or h[i] == np.inf:
+                    out[i, k] = -np.inf
+                else:
+                    detour = cost[k] + h[j] - h[i]
+                    if detour < 0.0:
+                        detour = 0.0
+                    out[i, k] = -math.log(detour + epsilon)
+
+
 def heuristic_log_eta(grid: GridMap, goal: int, heuristic: str, epsilon: float = 0.1) -> tuple[np.ndarray, np.ndarray | None]:
     """log η for every (cell, direction) and the cost-to-go used (``field`` only).
 
     Entries of impossible moves (and, for ``field``, moves into cells that cannot reach the
     goal) are ``-inf`` so the ants never take them.
     """
-    nbr = grid.neighbours
-    valid = nbr >= 0
-    safe = np.where(valid, nbr, 0)
-    cost = np.broadcast_to(grid.step_cost, nbr.shape)
     field = None
     if heuristic == "local":
-        eta = 1.0 / cost
+        mode, h = 0, np.zeros(1)
     elif heuristic == "goal":
-        h = octile_field(grid, goal)
-        eta = 1.0 / (cost + h[safe])
+        mode, h = 1, octile_field(grid, goal)
     elif heuristic == "field":
         field = cost_to_go(grid, goal)
-        hj = field[safe]
-        hi = field[:, None]
-        with np.errstate(invalid="ignore"):
-            detour = cost + hj - hi
-        detour = np.where(np.isfinite(detour), np.maximum(detour, 0.0), np.inf)
-        eta = 1.0 / (detour + epsilon)
+        mode, h = 2, field
     else:  # validated by the options; keep the error explicit
         raise ValueError(f"unknown heuristic {heuristic!r}")
-    with np.errstate(divide="ignore"):
-        log_eta = np.where(valid & (eta > 0), np.log(np.where(eta > 0, eta, 1.0)), -np.inf)
-    return log_eta, field
+    out = np.empty(grid.neighbours.shape)
+    _log_eta_kernel(grid.neighbours, grid.step_cost, h, mode, float(epsilon), out)
+    return out, field
 
 
 @njit(cache=True)
@@ -144,19 +157,21 @@ def walk_ants(nbr, cost, tau, log_eta, alpha, beta, q0, start, goal, n_ants, see
 
 @njit(cache=True)
 def evaporate_deposit(tau, rho, path, dirs, plen, amount, tau_min, tau_max):
-    """τ ← (1−ρ)τ everywhere, + amount on the path's edges, then clamp to [tau_min, tau_max]."""
+    """τ ← (1−ρ)τ everywhere, + amount on the path's edges, then clamp to [tau_min, tau_max].
+
+    One pass over τ: the deposit is added first, pre-divided by (1−ρ).
+    """
     flat = tau.reshape(-1)
     keep = 1.0 - rho
-    for i in range(flat.shape[0]):
-        flat[i] *= keep
     for s in range(plen - 1):
-        tau[path[s], dirs[s]] += amount
+        tau[path[s], dirs[s]] += amount / keep
     for i in range(flat.shape[0]):
-        v = flat[i]
+        v = flat[i] * keep
         if v < tau_min:
-            flat[i] = tau_min
+            v = tau_min
         elif v > tau_max:
-            flat[i] = tau_max
+            v = tau_max
+        flat[i] = v
 
 
 @njit(cache=True)

@@ -166,7 +166,7 @@ class GridMap:
         if idx.size == 0:
             return []
         coords = np.stack(np.unravel_index(idx, self.shape)[::-1], axis=1)
-        return [tuple(int(v) for v in row) for row in coords]
+        return [tuple(row) for row in coords.tolist()]
 
     def indices(self, cells: Sequence[Sequence[int]]) -> np.ndarray:
         """Linear indices (int64 array) of many cells given in coordinates."""
