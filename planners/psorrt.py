@@ -48,7 +48,7 @@ def rrt_tree(nbr, lookup, w, h, ndim, free_cells, start, goal, goal_bias, step, 
     xyz = np.zeros((cap, 3))
     c = np.empty(3, np.int64)
     g = np.empty(3, np.int64)
-    seg = np.empty(4 * (w + h + 8), np.int64)
+    seg = np.empty(max(w, h, in_tree.shape[0] // (w * h)) + 8, np.int64)
     _coords(goal, w, h, ndim, g)
     nodes[0] = start
     parent[0] = -1
