@@ -190,6 +190,8 @@ def pole_map_figure(groups: Mapping[str, Sequence[complex]], title: str = "Pole 
     ax.axvline(0.0, color="k", lw=0.8)
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set_xscale("symlog", linthresh=1.0)
+    reals = np.concatenate([np.asarray(p, dtype=complex).real for p in groups.values()] or [np.zeros(1)])
+    ax.set_xlim(min(-2.0, 1.5 * reals.min()), max(1.0, 2.0 * reals.max()))
     ax.set_xlabel("Re s [rad/s] (symlog)")
     ax.set_ylabel("Im s [rad/s]")
     ax.grid(True, which="both", alpha=0.3)

@@ -21,7 +21,7 @@ from dmeda_ctrl.errors import AnalysisError
 
 from .observer import SquareWaveError
 
-__all__ = ["simulated_square_wave_error", "simulated_sweep", "residual_oscillation"]
+__all__ = ["simulated_square_wave_error", "simulated_sweep", "residual_oscillation", "noise_response"]
 
 
 def simulated_square_wave_error(gains: ESOGains | None = None, config: Config | None = None,
@@ -97,4 +97,26 @@ def residual_oscillation(gains: ESOGains | None = None, config: Config | None = 
     om = res.state("omega")[m]
     return {"lateral_error_peak_to_peak_m": float(ey.max() - ey.min()),
             "yaw_rate_peak_rad_s": float(np.abs(om).max()),
+            "steady_position_error_max_m": float(res.metrics.steady_position_error_max)}
+
+
+def noise_response(gains: ESOGains | None = None, config: Config | None = None, noise: float = 0.2,
+                   duration: float = 30.0, settle: float = 5.0, seed: int = 0, dt: float = 1e-3) -> dict[str, float]:
+    """Straight-line run with multiplicative uniform measurement noise on (v, ω) (Table 2 setting).
+
+    Returns the standard deviation of the v-channel estimation error z2 − x_t and of the
+    commanded torque τ_r after *settle* seconds, and the steady position-error maximum:
+    the time-domain counterpart of the noise gains (y → z2 and y → u).
+    """
+    from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
+    from dmeda_ctrl.models.simulate import simulate
+
+    config = config or default_config()
+    if gains is not None:
+        config = dataclasses.replace(config, eso=gains)
+    loop = closed_loop(config, reference="line", options=ClosedLoopOptions(noise=noise))
+    res = simulate(loop, duration, dt=dt, method="rk4", seed=seed)
+    m = res.t >= settle
+    return {"z2_error_std": float(np.std(res.z2[m, 0] - res.xt[m, 0])),
+            "torque_std": float(np.std(res.torque_commands[m, 0])),
             "steady_position_error_max_m": float(res.metrics.steady_position_error_max)}

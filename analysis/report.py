@@ -92,6 +92,11 @@ def _fmt(x: Any, digits: int = 4) -> str:
     return str(x)
 
 
+def _small(x: float, floor: float = 1e-9) -> str:
+    """Format an error that may be below any physical meaning (exact solution ~1e-30)."""
+    return f"< {floor:g}" if abs(float(x)) < floor else _fmt(x, 3)
+
+
 def _pole_text(poles) -> str:
     out = []
     poles = np.asarray(poles, dtype=complex)
@@ -137,7 +142,7 @@ def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ES
                      "tau": _fmt(a.slowest_time_constant_s), "ts": _fmt(a.settling_time_2pct_s),
                      "bw": _fmt(a.disturbance_bandwidth_rad_s), "bw_an": _fmt(a.disturbance_bandwidth_analytic_rad_s),
                      "noise_peak": _fmt(a.noise_gain_peak), "noise_h2": _fmt(a.noise_gain_h2),
-                     "sq_lin": _fmt(a.square_wave.max_outside_windows),
+                     "sq_lin": _small(a.square_wave.max_outside_windows),
                      "sq_sim": _fmt(sim.max_outside_windows) if sim else "not run",
                      "loop_zeta": _fmt(tl.min_damping, 3), "loop_abscissa": _fmt(tl.spectral_abscissa)})
         summary[label] = {"poles": a.poles, "disturbance_bandwidth_rad_s": a.disturbance_bandwidth_rad_s,
@@ -149,7 +154,7 @@ def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ES
     data.context["observer_rows"] = rows
     data.summary["observer"] = summary
     data.context["recommendation"] = rec.to_dict()
-    data.context["rec_rows"] = [{"w": _fmt(r["bandwidth_rad_s"], 3), "sq": _fmt(r["square_wave_error_linear"], 3),
+    data.context["rec_rows"] = [{"w": _fmt(r["bandwidth_rad_s"], 3), "sq": _small(r["square_wave_error_linear"]),
                                  "z": _fmt(r["tracking_loop_min_damping"], 3), "ks": _fmt(r["control_noise_peak"], 4),
                                  "h2": _fmt(r["z2_noise_h2"], 3),
                                  "rules": " ".join(("✔" if r[k] else "✘") for k in
@@ -208,7 +213,7 @@ def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ES
         ax.legend(fontsize=7)
     data.figures["observer_sweep"] = fig
     data.context["sweep_rows"] = [
-        {"w": _fmt(w, 3), "bw": _fmt(b, 4), "np": _fmt(n1, 4), "h2": _fmt(h2, 4), "sq": _fmt(s, 3), "lz": _fmt(z, 3)}
+        {"w": _fmt(w, 3), "bw": _fmt(b, 4), "np": _fmt(n1, 4), "h2": _fmt(h2, 4), "sq": _small(s), "lz": _fmt(z, 3)}
         for w, b, n1, h2, s, z in zip(ws, sw.column("disturbance_bandwidth_rad_s"), sw.column("noise_gain_peak"),
                                        sw.column("noise_gain_h2"), sw.column("square_wave_error_max_linear"), loop_zeta)]
     data.context["sim_rows"] = [{"w": _fmt(w, 3), "sq": _fmt(s, 3)} for w, s in zip(sim_ws, sims)]
@@ -227,6 +232,17 @@ def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ES
         data.context["osc_rows"] = osc
     else:
         data.context["osc_rows"] = []
+    data.context["noise_rows"] = []
+    if simulate_square and not quick:
+        from .observer_sim import noise_response
+
+        for label, g in choices.items():
+            if not g.is_linear:
+                continue
+            r = noise_response(g, config)
+            data.context["noise_rows"].append({"label": label, "z2": _fmt(r["z2_error_std"], 3),
+                                               "tau": _fmt(r["torque_std"], 3),
+                                               "pos": _fmt(r["steady_position_error_max_m"] * 1e3, 3)})
     groups = {label: analyse_observer(g).poles for label, g in choices.items()}
     data.figures["eso_poles"] = fq.pole_map_figure(groups, title="ESO error-dynamics poles (per channel)")
 
