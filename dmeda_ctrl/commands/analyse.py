@@ -193,6 +193,9 @@ def _loop(args: argparse.Namespace, config: Any) -> None:
             rows.append(f"{c.channel:8s}  {d['gain_margin']:<8.4g}  {d['phase_margin_deg']:<8.4g}  "
                         f"{d['gain_crossover_rad_s']:<12.4g}  {d['delay_margin_s'] * 1e3:<17.4g}  {d['Ms']:<6.4g}  "
                         f"{d['Mt']:<6.4g}  {d['bandwidth_rad_s']:.4g}")
+        rows.extend(f"note: L_{c.channel} has {c.open_loop_rhp_poles} open-loop RHP pole(s): the closed loop "
+                    f"needs that many counter-clockwise encirclements of -1; read PM/GM with the Nyquist plot"
+                    for c in res.channels if c.open_loop_rhp_poles)
         rows.extend(f"note: {n}" for n in res.notes)
         return "\n".join(rows)
 
