@@ -308,6 +308,14 @@ def _tracking_section(data: _Data, config: Config, analysed: ESOGains, other: ES
                        "lyap": _fmt(s.lyapunov.certified if s.lyapunov else None)}
         groups[f"{label}: β1={g.beta1:g}, β2={g.beta2:g}"] = s.eigenvalues
         data.summary.setdefault("tracking_loop", {})[label] = s.to_dict()
+        worst = [stability(tracking_error_model(config, v_ref=0.5, omega_ref=0.25, heading=h, eso=g), lyapunov=False)
+                 for h in np.linspace(0.0, 2 * np.pi, 12, endpoint=False)]
+        full[f"{label}, circle R = 2 m (frozen at 12 headings)"] = {
+            "gains": full[label]["gains"], "poles": "worst case over the headings",
+            "verdict": "stable" if all(w.stable for w in worst) else "unstable",
+            "zeta": _fmt(min(w.min_damping for w in worst), 3),
+            "abscissa": _fmt(max(w.spectral_abscissa for w in worst)),
+            "ts": _fmt(max(w.settling_time_2pct for w in worst), 3), "lyap": "—"}
     groups["kinematic loop only"] = kinematic_error_model(kg, 0.5).eigenvalues
     data.context["full_rows"] = full
     data.figures["loop_poles"] = fq.pole_map_figure(groups, title="Closed tracking loop poles, straight line v_r = 0.5 m/s")
