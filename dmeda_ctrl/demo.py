@@ -22,7 +22,7 @@ from .config import Config, config_to_toml, default_config
 from .errors import ConfigError
 from .io import atomic_directory, atomic_write_text, dumps_json
 
-__all__ = ["DemoContext", "DemoResult", "STAGES", "run_demo", "config_stage"]
+__all__ = ["DemoContext", "DemoResult", "STAGES", "HEADLINES", "run_demo", "config_stage", "headline"]
 
 
 @dataclass
@@ -73,7 +73,36 @@ def config_stage(ctx: DemoContext) -> dict[str, Any]:
 #: Stage name -> ``"module:function"`` (or a callable), run in this order.
 STAGES: dict[str, str | Callable[[DemoContext], dict[str, Any]]] = {
     "config": config_stage,
+    "plan": "dmeda_ctrl.planners.demo_stage:plan_stage",
+    "track": "dmeda_ctrl.models.demo_stage:track_stage",
+    "analysis": "dmeda_ctrl.analysis.report:analysis_stage",
+    "fmu": "dmeda_ctrl.fmu.stage:fmu_stage",
 }
+
+
+#: One-line summaries printed by ``dmeda demo`` (format strings over a stage's summary).
+HEADLINES: dict[str, str] = {
+    "plan": "DE-MMACO path {length:.2f} cells, A* {astar_length:.2f} (ratio {length_ratio:.3f}), "
+            "{time_ms:.0f} ms, heuristic {heuristic}",
+    "track": "max position error {position_error_max:.4f} m, steady {steady_position_error_max:.4f} m, "
+             "disturbance-estimate error {disturbance_estimate_error_max:.3f} m/s^2",
+    "analysis": "closed loop {verdict}; phase margins v {phase_margin_v_deg:.1f} deg, "
+                "omega {phase_margin_omega_deg:.1f} deg",
+    "fmu": "FMPy vs CasADi: plant {plant_fmpy_cvode_vs_casadi_cvodes_max_relative_difference:.1e} (rel.), "
+           "closed-loop CS {closed_loop_cs_vs_native_rk4_max_state_difference:.1e}, "
+           "co-simulation {cosim_master_vs_native_max_position_difference_m:.1e} m",
+}
+
+
+def headline(name: str, summary: dict[str, Any]) -> str:
+    """The one-line summary of stage *name*, or ``""`` if its numbers are missing."""
+    template = HEADLINES.get(name)
+    if template is None:
+        return ""
+    try:
+        return template.format(**summary)
+    except (KeyError, ValueError, TypeError):
+        return ""
 
 
 def _resolve(spec: str | Callable[[DemoContext], dict[str, Any]]) -> Callable[[DemoContext], dict[str, Any]]:

@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> None:
     """Run :func:`dmeda_ctrl.demo.run_demo` and report where the results are."""
-    from ..demo import run_demo
+    from ..demo import headline, run_demo
 
     stages = [s.strip() for s in args.stages.split(",")] if args.stages else None
     quiet = args.json
@@ -40,6 +40,9 @@ def run(args: argparse.Namespace) -> None:
         for name, summary in result.stages.items():
             files = ", ".join(summary.get("files", []))
             lines.append(f"  {name}: {files}" if files else f"  {name}")
+            line = headline(name, summary)
+            if line:
+                lines.append(f"      {line}")
         lines.append(f"  summary: {result.out / 'summary.json'}")
         return "\n".join(lines)
 
