@@ -32,6 +32,7 @@ __all__ = [
     "sweep_figure",
     "figure_png",
     "figure_base64",
+    "figure_svg",
 ]
 
 
@@ -276,3 +277,13 @@ def figure_png(fig: Figure, dpi: int = 110) -> bytes:
 def figure_base64(fig: Figure, dpi: int = 110) -> str:
     """``data:image/png;base64,...`` URI of *fig* for self-contained HTML."""
     return "data:image/png;base64," + base64.b64encode(figure_png(fig, dpi)).decode("ascii")
+
+
+def figure_svg(fig: Figure) -> bytes:
+    """SVG bytes of *fig* (vector output for publications)."""
+    from matplotlib.backends.backend_svg import FigureCanvasSVG
+
+    FigureCanvasSVG(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="svg")
+    return buf.getvalue()

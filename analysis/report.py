@@ -365,7 +365,8 @@ def _render(context: dict[str, Any]) -> str:
 
 
 def write_report(out_dir: str | os.PathLike[str], config: Config | None = None, eso: str | ESOGains = "paper",
-                 quick: bool = False, png: bool = False, simulate_square: bool = True) -> ReportResult:
+                 quick: bool = False, png: bool = False, simulate_square: bool = True,
+                 svg: bool = False) -> ReportResult:
     """Write ``report.html`` (self-contained) and ``summary.json`` into *out_dir*.
 
     Parameters
@@ -380,6 +381,8 @@ def write_report(out_dir: str | os.PathLike[str], config: Config | None = None, 
         Coarser sweeps and a 120 s square-wave run (tests, CI).
     png : bool
         Also write each figure as a PNG file.
+    svg : bool
+        Also write each figure as an SVG file.
     simulate_square : bool
         Run the nonlinear square-wave simulations (the time-domain column).
     """
@@ -398,6 +401,9 @@ def write_report(out_dir: str | os.PathLike[str], config: Config | None = None, 
     if png:
         for name, b in pngs.items():
             files.append(atomic_write_bytes(out / f"{name}.png", b))
+    if svg:
+        for name, fig in data.figures.items():
+            files.append(atomic_write_bytes(out / f"{name}.svg", fq.figure_svg(fig)))
     return ReportResult(html=files[0], files=tuple(files), summary=data.summary, seconds=time.perf_counter() - t0)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import casadi as ca
+import control
 import numpy as np
 import pytest
 import scipy.linalg
@@ -221,3 +222,27 @@ def test_linearise_rejects_bad_requests():
         xs = ca.SX.sym("x", 2)
         g = ca.Function("g", [xs], [xs[0]], ["x"], ["y"])
         linearise(g, {"x": [0, 0]}, states="x", inputs=())
+
+
+def test_full_loop_step_response_matches_models_simulation():
+    from dmeda_ctrl.models.closed_loop import closed_loop
+    from dmeda_ctrl.models.disturbance import step
+    from dmeda_ctrl.models.simulate import simulate
+
+    config = default_config()
+    lin = tracking_error_model(config)  # inputs w = (force_x, force_y, force_theta, accel_v, accel_omega)
+    amp = 1e-3  # m/s^2 added on the v channel at t = 0: small enough to stay linear
+    loop = closed_loop(config, reference="line", disturbance_spec=step(amp, 0.0, "accel_v"))
+    x0 = loop.x0()
+    x0[7:9] = tracking_error_loop(config).x0[7:9]
+    res = simulate(loop, 3.0, dt=1e-2, method="cvodes", x0=x0, rtol=1e-10, atol=1e-14)
+    sys = lin.to_statespace()
+    t = res.t - res.t[0]
+    resp = control.forced_response(sys[:, 3], T=t, U=amp * np.ones_like(t))
+    y = resp.outputs  # (9, N) deviations from the steady state
+    # z2_v follows the added acceleration; compare the estimate and the velocity deviation
+    z2_sim = res.z2[:, 0] - x0[7]
+    assert np.abs(z2_sim - y[7]).max() < 0.02 * amp
+    assert np.abs(z2_sim[-1] - amp) < 0.02 * amp
+    v_sim = res.states[:, 3] - 0.5
+    assert np.abs(v_sim - y[3]).max() < 0.02 * np.abs(y[3]).max() + 1e-12

@@ -7,7 +7,7 @@ import json
 
 def test_report_cli_writes_html_and_pngs(cli, tmp_path):
     out = tmp_path / "rep"
-    proc = cli("report", "--out", str(out), "--quick", "--no-simulation", "--png", "--json")
+    proc = cli("report", "--out", str(out), "--quick", "--no-simulation", "--png", "--svg", "--json")
     assert proc.returncode == 0, proc.stderr
     d = json.loads(proc.stdout)
     assert d["stable"] is True and d["verdict"] == "stable"
@@ -15,6 +15,8 @@ def test_report_cli_writes_html_and_pngs(cli, tmp_path):
     html = (out / "report.html").read_text(encoding="utf-8")
     assert "data:image/png;base64," in html and "Why the paper's ESO gains" in html
     assert len(list(out.glob("*.png"))) >= 6
+    svgs = list(out.glob("*.svg"))
+    assert len(svgs) >= 6 and svgs[0].read_text(encoding="utf-8").lstrip().startswith("<?xml")
 
 
 def test_report_cli_bad_config(cli, tmp_path):

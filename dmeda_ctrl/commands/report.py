@@ -14,6 +14,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "'recommended' = the toolbox default bandwidth, 'config' = the --config file's)")
     parser.add_argument("--quick", action="store_true", help="coarse sweeps and shorter simulations")
     parser.add_argument("--png", action="store_true", help="also write every figure as a PNG file")
+    parser.add_argument("--svg", action="store_true", help="also write every figure as an SVG file")
     parser.add_argument("--no-simulation", action="store_true",
                         help="skip the nonlinear closed-loop simulations (linear study only)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -25,7 +26,7 @@ def run(args: argparse.Namespace) -> int:
     from . import config_from_args
 
     config = config_from_args(args)
-    res = write_report(args.out, config=config, eso=args.eso, quick=args.quick, png=args.png,
+    res = write_report(args.out, config=config, eso=args.eso, quick=args.quick, png=args.png, svg=args.svg,
                        simulate_square=not args.no_simulation)
     s = res.summary
     payload = {"html": str(res.html), "files": [str(f) for f in res.files], "seconds": res.seconds,
