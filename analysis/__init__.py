@@ -1,1 +1,44 @@
-"""dmeda_ctrl.analysis: linearisation, stability, loops, observer gain study, reports, benchmarks."""
+"""dmeda_ctrl.analysis: linearisation, stability, loops, observer gain study, reports, benchmarks.
+
+Modules
+-------
+linearise      exact CasADi linearisation of named Functions -> control.StateSpace
+error_models   tracking-error LTI models (kinematic loop; full loop with velocity dynamics + ESO)
+stability      eigenvalues, damping, time scales, Lyapunov certificate
+loops          velocity loops broken at the plant input: margins, S, T, peaks, bandwidths
+observer       ESO gain study (closed forms + python-control), recommendation
+observer_sim   time-domain side of the study (square wave, friction limit cycle, noise)
+frequency      frequency responses and the report's figures
+report         the self-contained HTML report and the demo stage
+
+The most used functions are importable from here (loaded lazily, so importing
+``dmeda_ctrl.analysis.bench`` does not pull in python-control). ``linearise`` and
+``stability`` are also module names: import those functions from their modules
+(``from dmeda_ctrl.analysis.linearise import linearise``).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "linearise_along": "linearise", "LinearisationResult": "linearise",
+    "kinematic_error_model": "error_models", "tracking_error_model": "error_models",
+    "StabilityResult": "stability", "lyapunov_check": "stability",
+    "loop_analysis": "loops", "LoopAnalysis": "loops",
+    "analyse_observer": "observer", "observer_sweep": "observer", "recommend_bandwidth": "observer",
+    "ObserverAnalysis": "observer",
+    "write_report": "report", "analysis_stage": "report",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'dmeda_ctrl.analysis' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
