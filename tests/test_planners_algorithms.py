@@ -172,3 +172,42 @@ def test_options_and_registry_errors():
         PlanningProblem(grid_map(np.array([[0, 1]])), (0, 0), (1, 0))
     with pytest.raises(ConfigError, match="seed must be a non-negative integer"):
         planner("astar").solve(PlanningProblem(grid_map(np.zeros((2, 2))), (0, 0), (1, 1)), seed=-1)
+
+
+def test_field_heuristic_is_the_detour_of_a_step():
+    from dmeda_ctrl.planners.antwalk import heuristic_log_eta
+    from dmeda_ctrl.planners.astar import cost_to_go
+
+    problem = _random_problem(9, size=12)
+    grid = problem.grid
+    log_eta, field = heuristic_log_eta(grid, problem.goal_index, "field", epsilon=0.1)
+    np.testing.assert_allclose(field, cost_to_go(grid, problem.goal_index))
+    i = problem.start_index
+    for k in range(grid.n_dirs):
+        j = grid.neighbours[i, k]
+        if j < 0:
+            assert log_eta[i, k] == -np.inf
+            continue
+        detour = grid.step_cost[k] + field[j] - field[i]
+        assert log_eta[i, k] == pytest.approx(-math.log(max(detour, 0.0) + 0.1))
+    # an optimal first step has zero detour, hence the largest possible eta 1/epsilon
+    path = astar_search(grid, problem.start_index, problem.goal_index).path
+    k_opt = int(np.flatnonzero(grid.neighbours[i] == path[1])[0])
+    assert log_eta[i, k_opt] == pytest.approx(math.log(10.0))
+    local, none = heuristic_log_eta(grid, problem.goal_index, "local")
+    assert none is None and local[i, k_opt] == pytest.approx(-math.log(grid.step_cost[k_opt]))
+
+
+def test_mmas_pheromone_stays_within_bounds():
+    from dmeda_ctrl.planners.mmas import mmas_episode, new_colony
+
+    problem = _random_problem(10, size=15)
+    colony = new_colony(problem, "goal", 0.1, 5, 1.0, 0.2, None)
+    rng = np.random.default_rng(0)
+    mmas_episode(colony, 6, 5, 1.0, 3.0, 0.2, 0.3, 1.0, 20.0, "iteration", rng)
+    tau_max = 1.0 / (0.2 * colony.best_length)
+    assert colony.tau.max() <= tau_max * (1 + 1e-12)
+    assert colony.tau.min() >= tau_max / 20.0 * (1 - 1e-12)
+    # the best path's edges carry more pheromone than the average edge
+    bp, bd = colony.best_path, colony.best_dirs
+    assert colony.tau[bp[:-1], bd[:-1]].mean() > colony.tau.mean()
