@@ -144,6 +144,7 @@ def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ES
                      "noise_peak": _fmt(a.noise_gain_peak), "noise_h2": _fmt(a.noise_gain_h2),
                      "sq_lin": _small(a.square_wave.max_outside_windows),
                      "sq_sim": _fmt(sim.max_outside_windows) if sim else "not run",
+                     "euler": _fmt(a.stable),
                      "loop_zeta": _fmt(tl.min_damping, 3), "loop_abscissa": _fmt(tl.spectral_abscissa)})
         summary[label] = {"poles": a.poles, "disturbance_bandwidth_rad_s": a.disturbance_bandwidth_rad_s,
                           "slowest_time_constant_s": a.slowest_time_constant_s,
@@ -164,8 +165,13 @@ def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ES
     data.summary["recommendation"] = {k: v for k, v in rec.to_dict().items() if k != "candidates"}
     paper = analyse_observer(ESOGains.paper(), square_wave=spec)
     p_slow = complex(paper.poles[-1]).real
+    psim = summary["paper (β1=160, β2=110)"]["square_wave_error_max_simulated"]
+    sim_text = "not run" if psim is None else (
+        f"{psim:.4g} m/s², {100 * abs(psim / paper.square_wave.max_outside_windows - 1):.2g} % from the linear value"
+        f" ({duration:g} s run)")
     data.context["paper"] = {
         "poles": _pole_text(paper.poles), "slow": _fmt(p_slow), "tau": _fmt(paper.slowest_time_constant_s, 3),
+        "wn": _fmt(paper.natural_frequency, 3), "approx_slow": _fmt(paper.beta2 / paper.beta1, 4), "sim": sim_text,
         "approx_tau": _fmt(160.0 / 110.0, 3), "ts": _fmt(paper.settling_time_2pct_s, 3),
         "zeta": _fmt(paper.damping, 3), "bw": _fmt(paper.disturbance_bandwidth_rad_s, 3),
         "residual_2s": _fmt(paper.square_wave.max_outside_windows / (2 * spec.amplitude) * 100, 3),
