@@ -115,7 +115,7 @@ def bode_figure(systems: Mapping[str, Any], omega: Sequence[float] | None = None
     gain crossover and the phase margin.
     """
     fig, ax = _new((8.0, 6.0), 2, 1, sharex=True)
-    for label, sys in systems.items():
+    for k, (label, sys) in enumerate(systems.items()):
         fr = frequency_response(sys, omega)
         line, = ax[0, 0].semilogx(fr.omega, fr.magnitude_db, label=label)
         phase = fr.phase_deg
@@ -127,7 +127,8 @@ def bode_figure(systems: Mapping[str, Any], omega: Sequence[float] | None = None
             ax[0, 0].axvline(wc, color=line.get_color(), ls=":", lw=1)
             ax[1, 0].axvline(wc, color=line.get_color(), ls=":", lw=1)
             ax[1, 0].annotate(f"PM {m['phase_margin_deg']:.1f}° @ {wc:.3g} rad/s", (wc, -180 + m["phase_margin_deg"]),
-                              textcoords="offset points", xytext=(5, 5), fontsize=8, color=line.get_color())
+                              textcoords="offset points", xytext=(5, 5 + 11 * k), fontsize=8,
+                              color=line.get_color())
     ax[0, 0].axhline(0.0, color="k", lw=0.6)
     ax[1, 0].axhline(-180.0, color="k", lw=0.6)
     ax[0, 0].set_ylabel("magnitude [dB]")
