@@ -116,7 +116,7 @@ def termination(max_evaluations: int | None = None, **kwargs: Any) -> Terminatio
 
 
 # --------------------------------------------------------------------------- result
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class OptimizeResult:
     """Outcome of one optimisation run.
 

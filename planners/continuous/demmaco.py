@@ -24,6 +24,18 @@ Pheromone = a Gaussian model learned from the ants
     ``deposit_max`` so low dimensions stay stable) and λ = ``ants`` — the faster
     pheromone learning is what lets it beat CMA-ES's conservative defaults at a
     25 000-evaluation budget on the paper's D = 30 functions.
+Local and global pheromone update (paper Fig. 3: "update local pheromone ... after all
+ants reach the endpoint, update the global pheromone")
+    The model ants of an iteration walk in ``groups`` groups (default 3 of ~15 ants);
+    each group deposits on the model before the next group samples (local update), and the
+    elite archive / DE state / operator shares are updated once per iteration (global
+    update).  Several small deposits per iteration learn the landscape much faster per
+    evaluation than one large one (the reason CMA-ES uses small populations).
+Uncertainty handling
+    At the start the two best initial ants are re-evaluated (2 evaluations).  If the values
+    differ the objective is noisy (e.g. Quartic's U[0, 1) term): the colony then uses
+    ``groups_noisy`` = 1 group (the whole iteration ranks together, averaging the noise)
+    and ``negative_noisy`` = 0 negative deposit.
 MMAS bounds
     The pheromone is clamped: every eigenvalue of C lies in [τ_min, τ_max] with
     τ_max = max eig and τ_min = τ_max / ``condition_max``, and σ·√eig is kept within
@@ -53,6 +65,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.options import replace, require_in_range, require_positive
 
 from .acor import kernel_weights
@@ -93,6 +106,17 @@ class DEMMACOOptions:
         p of DE/current-to-pbest at the start / end.
     memory : int
         SHADE success-history length (F and P_cr means).
+    groups : int
+        The model ants of an iteration walk in this many groups; each group deposits on
+        the pheromone before the next samples (local update; at least 4 ants per group).
+    groups_noisy : int
+        Groups used when the noise probe finds the objective noisy (larger groups average
+        the noise in the ranking).
+    negative_noisy : float
+        ``negative`` used on a noisy objective (a noisy ranking makes the worst ants'
+        steps mostly noise, so by default they deposit nothing).
+    noise_probe : bool
+        Re-evaluate the two best initial ants once (2 evaluations) to detect noise.
     negative : float
         Rate of the negative pheromone of the worst ants, relative to the positive deposit
         (0 disables it).
@@ -116,6 +140,10 @@ class DEMMACOOptions:
     p_end: float = 0.05
     memory: int = 10
     negative: float = 0.5
+    groups: int = 3
+    groups_noisy: int = 1
+    negative_noisy: float = 0.0
+    noise_probe: bool = True
 
     def __post_init__(self) -> None:
         if self.ants is not None:
@@ -138,6 +166,11 @@ class DEMMACOOptions:
         require_in_range("p_end", self.p_end, 0.0, 1.0, low_open=True)
         require_int("memory", self.memory, 1)
         require_in_range("negative", self.negative, 0.0, 1.0)
+        require_int("groups", self.groups, 1)
+        require_int("groups_noisy", self.groups_noisy, 1)
+        require_in_range("negative_noisy", self.negative_noisy, 0.0, 1.0)
+        if not isinstance(self.noise_probe, bool):
+            raise ConfigError(f"noise_probe must be true or false, got {self.noise_probe!r}")
 
 
 class _Pheromone:
@@ -263,6 +296,14 @@ class DEMMACO(Optimizer):
         run.next_iteration()
         order = np.argsort(fA, kind="stable")[: o.archive]
         A, fA = A[order], fA[order]
+        groups = o.groups
+        if o.noise_probe and not run.done():
+            # uncertainty handling: re-evaluate the two best initial ants once; a noisy objective
+            # gets one large group (noise averaging) instead of several small ones
+            again = run.evaluate(A[:2])
+            if np.any(np.isfinite(again) & (again != fA[:2])):
+                groups = o.groups_noisy
+                o = replace(o, negative=o.negative_noisy)
         model = _Pheromone(A[0].copy(), o.sigma0 * float(width.mean()), width, o, o.ants)
         hist = _SuccessHistory(o.memory)
         share = o.de_share
@@ -273,26 +314,20 @@ class DEMMACO(Optimizer):
             n_de = int(round(share * lam)) if lam > 1 else 0
             n_de = min(n_de, lam - 1)
             n_aco = lam - n_de
-            X_aco = reflect_into_bounds(model.sample(n_aco, rng), p.lower, p.upper)
+            q = o.q_start + (o.q_end - o.q_start) * t
+            # model ants walk in groups; each group deposits (local pheromone update)
+            X_aco, f_aco = self._model_ants(model, n_aco, q, run, groups)
             X_de, base, F, cr = self._de_trials(A, fA, n_de, t, hist, run)
-            X = np.vstack([X_aco, X_de])
-            f = run.evaluate(X)
+            f_de = run.evaluate(X_de) if n_de else np.empty(0)
             run.next_iteration()
-            f_aco, f_de = f[:n_aco], f[n_aco:]
+            X = np.vstack([X_aco, X_de])
+            f = np.concatenate([f_aco, f_de])
             # DE: greedy comparison with the parent, SHADE memory update
             if n_de:
                 win = f_de < fA[base]
                 hist.update(F[win], cr[win], (fA[base] - f_de)[win])
             # operator shares from success (an ant that improves on the archive best)
             share = self._adapt_share(share, f_aco, f_de, fA[0])
-            # pheromone deposit from the ranked ACO ants
-            q = o.q_start + (o.q_end - o.q_start) * t
-            order = np.argsort(f_aco, kind="stable")
-            mu = max(1, n_aco // 2)
-            w = kernel_weights(mu, q)
-            if np.isfinite(f_aco[order[0]]):
-                finite = order[np.isfinite(f_aco[order])]
-                model.deposit(X_aco[order[:mu]], w, X_aco[finite[::-1][:mu][::-1]])
             # archive (elitist, no duplicates needed)
             best_before = fA[0]
             A = np.vstack([A, X])
@@ -304,6 +339,24 @@ class DEMMACO(Optimizer):
                 model = _Pheromone(A[0].copy(), max(model.sigma * float(np.max(model.d)), 1e-3 * float(width.mean())),
                                    width, o, o.ants)
                 stagnant = 0
+
+    def _model_ants(self, model: _Pheromone, n: int, q: float, run: Run,
+                    groups: int) -> tuple[np.ndarray, np.ndarray]:
+        """Sample *n* ants from the pheromone model in ``groups`` groups, each depositing in turn."""
+        p = run.problem
+        groups = max(1, min(groups, n // 4))
+        Xs, fs = [], []
+        for size in np.diff(np.linspace(0, n, groups + 1).round().astype(int)):
+            Xg = reflect_into_bounds(model.sample(int(size), run.rng), p.lower, p.upper)
+            fg = run.evaluate(Xg)
+            Xs.append(Xg)
+            fs.append(fg)
+            order = np.argsort(fg, kind="stable")
+            finite = order[np.isfinite(fg[order])]
+            mu = max(1, int(size) // 2)
+            if finite.size >= mu:
+                model.deposit(Xg[order[:mu]], kernel_weights(mu, q), Xg[finite[::-1][:mu][::-1]])
+        return np.vstack(Xs), np.concatenate(fs)
 
     def _de_trials(self, A: np.ndarray, fA: np.ndarray, n: int, t: float, hist: _SuccessHistory,
                    run: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -103,7 +103,7 @@ def _quartic(X: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- Problem
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Problem:
     """A box-bounded minimisation problem with a population-vectorised objective.
 
