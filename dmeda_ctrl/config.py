@@ -61,8 +61,11 @@ __all__ = [
     "default_config",
 ]
 
-#: Recommended ESO bandwidth ω_o [rad/s] (see the observer gain study, analysis.observer).
-RECOMMENDED_ESO_BANDWIDTH = 20.0
+#: Recommended ESO bandwidth ω_o [rad/s]: the smallest ω_o of the observer gain study
+#: (analysis.observer.recommend_bandwidth) with square-wave error <= 1 % of the edge,
+#: ω_o >= 5x the kinematic natural frequency, full-loop damping >= 0.2 and <= 5 % extra
+#: control-noise gain. ω_o = 20 fails the damping rule (0.07).
+RECOMMENDED_ESO_BANDWIDTH = 40.0
 
 
 @dataclass(frozen=True)
