@@ -1,0 +1,30 @@
+"""The examples run headless and produce what they promise."""
+
+from __future__ import annotations
+
+import math
+
+from examples import fmu_cosim, observer_study, plan_and_track
+
+
+def test_plan_and_track(tmp_path):
+    out = plan_and_track.main(tmp_path, show=False)
+    assert out["found"] and out["length"] >= out["astar_length"] - 1e-9
+    assert (tmp_path / "reference.json").is_file() and (tmp_path / "paths.png").is_file()
+    # tracking a planned reference: both ESO choices stay within 5 cm of the reference
+    assert out["position_error_max_paper"] < 0.05
+    assert out["position_error_max_recommended"] < 0.05
+
+
+def test_observer_study(tmp_path):
+    rows = observer_study.main(tmp_path)
+    paper = rows["paper"]
+    slow = max(p[0] for p in paper["poles"])  # slowest real part
+    assert math.isclose(slow, (-160 + math.sqrt(160**2 - 4 * 110)) / 2, rel_tol=1e-9)
+    assert rows["omega_o=40"]["disturbance_bandwidth_rad_s"] > paper["disturbance_bandwidth_rad_s"]
+    assert (tmp_path / "observer.json").is_file()
+
+
+def test_fmu_cosim(tmp_path):
+    out = fmu_cosim.main(tmp_path, duration=2.0)
+    assert out["max_position_difference_m"] < 1e-8  # stage coupling equals native RK4
