@@ -115,7 +115,7 @@ def fig8_figure(run: dict[str, Any], path: Path) -> None:
     size, density = run["size"], run["density"]
     grid, _ = random_connected_grid((size, size), density, np.random.default_rng(run["map_seed"]))
     names = [n for n in ("de-mmaco", "iaco", "pso-rrt", "astar") if n in run["results"]]
-    fig, ax = _figure(4 * len(names), 4.2, len(names))
+    fig, ax = _figure(4 * len(names), 4.6, len(names))
     for a, n in zip(ax[0], names):
         r = run["results"][n]
         a.imshow(grid.blocked, cmap="Greys", origin="upper", interpolation="nearest")
@@ -126,7 +126,7 @@ def fig8_figure(run: dict[str, Any], path: Path) -> None:
         a.plot([size - 1], [size - 1], "b*", ms=10)
         ratio = r["ratio_to_astar"]
         a.set_title(f"{n}: L = {r['length']:.2f}" + (f" ({ratio:.3f}× A*)" if ratio else "") if r["found"]
-                    else f"{n}: not found", fontsize=9)
+                    else f"{n}: not found", fontsize=8)
         a.set_xticks([])
         a.set_yticks([])
     _save(fig, path)
