@@ -71,3 +71,13 @@ def test_bad_benchmark_input():
         bm.table1(runs=1, dim=2, iterations=2, ants=4, functions=("discuss",))
     with pytest.raises(ConfigError, match="runs"):
         bm.table1(runs=0, dim=2, iterations=2, ants=4)
+
+
+def test_write_reports(tmp_path):
+    out = bm.write_reports(tmp_path / "bench", runs=2, dim=3, iterations=5, ants=6, algorithms=("pso", "acor"))
+    for name in out["files"]:
+        assert (tmp_path / "bench" / name).stat().st_size > 0
+    assert set(out["table1_mean"]) == {"schwefel12", "quartic"}
+    import json
+    data = json.loads((tmp_path / "bench" / "table1.json").read_text())
+    assert data["results"]["quartic"]["pso"]["mean"] == out["table1_mean"]["quartic"]["pso"]

@@ -38,6 +38,7 @@ __all__ = [
     "fig7_convergence",
     "plot_convergence",
     "format_table1",
+    "write_reports",
 ]
 
 #: Algorithms of the Table 1 comparison (paper's three + the two external anchors).
@@ -251,3 +252,32 @@ def format_table1(data: dict[str, Any]) -> str:
                 lines.append(f"  {'  paper ' + inv[a]:<10} {paper['best']:10.3e} {paper['mean']:10.3e} "
                              f"{paper['median']:10.3e} {paper['worst']:10.3e}")
     return "\n".join(lines)
+
+
+def write_reports(out: str | os.PathLike, quick: bool = False, seed: int = 0, workers: int = 1,
+                  runs: int | None = None, dim: int | None = None, iterations: int | None = None,
+                  ants: int | None = None, algorithms: Sequence[str] = TABLE1_ALGORITHMS) -> dict[str, Any]:
+    """Run :func:`table1` and :func:`fig7_convergence` and write them into folder *out*.
+
+    Files: ``table1.json``, ``table1.txt``, ``fig7.json``, ``fig7.png`` (atomic writes).
+    Returns ``{"files": [...], "table1_mean": {function: {algorithm: mean}}, "ranking_by_mean",
+    "time_s"}`` (the shape of a ``dmeda bench`` / demo stage result).
+    """
+    from pathlib import Path
+
+    from dmeda_ctrl.io import atomic_write_text, dumps_json
+
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    sizes = {"runs": runs, "dim": dim, "iterations": iterations, "ants": ants}
+    t0 = time.perf_counter()
+    t1 = table1(seed=seed, workers=workers, quick=quick, algorithms=algorithms, **sizes)
+    f7 = fig7_convergence(seed=seed, workers=workers, quick=quick, algorithms=algorithms,
+                          **{**sizes, "runs": None if runs is None else min(runs, 5)})
+    atomic_write_text(folder / "table1.json", dumps_json(t1))
+    atomic_write_text(folder / "table1.txt", format_table1(t1) + "\n")
+    atomic_write_text(folder / "fig7.json", dumps_json(f7))
+    plot_convergence(f7, folder / "fig7.png")
+    return {"files": ["table1.json", "table1.txt", "fig7.json", "fig7.png"],
+            "table1_mean": {f: {a: r["mean"] for a, r in per.items()} for f, per in t1["results"].items()},
+            "ranking_by_mean": t1["ranking_by_mean"], "time_s": time.perf_counter() - t0}
