@@ -18,6 +18,21 @@ SHARED_BENCHMARKS = REPO.parent / "shared" / "benchmarks" / "movingai"
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 
 
+def _register_fixture_module(name: str, path: Path) -> None:
+    """Import *path* once as module *name* so test modules can ``import name``."""
+    import importlib.util
+
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+
+
+#: FMUs built once per test process, shared by tests/test_fmu_*.py (``import dmeda_fmu_test_cache``).
+_register_fixture_module("dmeda_fmu_test_cache", FIXTURES / "fmu" / "fmu_cache.py")
+
+
 def run_cli(*args: str, check: bool = False, timeout: float = 600) -> subprocess.CompletedProcess:
     """Run ``dmeda ARGS`` in a subprocess with the current interpreter."""
     env = dict(os.environ, MPLBACKEND="Agg")

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,20 +9,7 @@ import pytest
 
 from dmeda_ctrl.errors import FMUInputError, ModelError
 
-FIXTURES = Path(__file__).resolve().parent / "fixtures"
-
-
-def _load_cache():
-    name = "dmeda_fmu_test_cache"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, FIXTURES / "fmu" / "fmu_cache.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-cache = _load_cache()
+import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 
 
 def _native(reference, duration, h, method="rk4"):

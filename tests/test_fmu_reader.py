@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 import zipfile
 from pathlib import Path
 
@@ -12,20 +10,7 @@ import pytest
 from dmeda_ctrl.errors import FMUInputError
 from dmeda_ctrl.fmu.reader import check_members, inspect_fmu, open_fmu, require_variables
 
-FIXTURES = Path(__file__).resolve().parent / "fixtures"
-
-
-def _load_cache():
-    name = "dmeda_fmu_test_cache"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, FIXTURES / "fmu" / "fmu_cache.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-cache = _load_cache()
+import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 
 
 def _rewrite(src: Path, dst: Path, rename=None, drop=(), extra=()) -> Path:
