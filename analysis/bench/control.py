@@ -1,7 +1,7 @@
 """Control experiments of the paper (Figs. 9–11, Table 2 control rows), as picklable tasks.
 
 Controllers (the Table 2 / Fig. 9–11 columns): ``dme-da`` with the toolbox's recommended
-ESO (ω_o = 20 rad/s: β1 = 40, β2 = 400), ``dme-da-paper-eso`` (the paper's β1 = 160,
+ESO (the default config: ω_o = ``RECOMMENDED_ESO_BANDWIDTH``, β1 = 2ω_o, β2 = ω_o²), ``dme-da-paper-eso`` (the paper's β1 = 160,
 β2 = 110, an extra column), and the three tuned baselines of
 :mod:`dmeda_ctrl.models.baselines`.  All share the plant, the paper's kinematic gains, the
 paper's constant disturbance ε_d and the fixed RK4 step ``DT`` = 1 ms.

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from dmeda_ctrl.config import default_config
+
 from . import paper_values as pv
 from .control import CONTROLLER_COLUMNS, DELAY_AWARE_KF, scenario_settings
 from .figures import fig9_figure, fig10_figure, fig11_figure
@@ -87,7 +89,8 @@ def fig10(ctx: BenchContext) -> ExperimentResult:
                            [Table("fig10", "Disturbance-estimation error |d̂ − x_t| on v, outside 2 s edge "
                                   "windows", rows)], ["fig10_disturbance.png"], _raw(runs))
     by = {r["controller"]: r for r in runs}
-    res.notes.append(f"DME-DA (recommended ESO) max error {fmt(by['dme-da'].get('estimate_error_max'))} m/s² "
+    eso = default_config().eso
+    res.notes.append(f"DME-DA (recommended ESO β1 = {eso.beta1:g}, β2 = {eso.beta2:g}) max error {fmt(by['dme-da'].get('estimate_error_max'))} m/s² "
                      f"(paper: within ±0.5); with the paper's ESO gains {fmt(by['dme-da-paper-eso'].get('estimate_error_max'))}"
                      " m/s² — the paper's β1 = 160, β2 = 110 put an ESO pole at −0.69 rad/s, so its estimate "
                      "lags each 20 m/s² jump for seconds.")

@@ -92,6 +92,15 @@ def fig7(ctx: BenchContext) -> ExperimentResult:
                            [Table("fig7", "Median best-so-far over runs", rows)], ["fig7_convergence.png"], raw)
     res.notes.append("Paper: at iteration 50 PSO-RRT 0.04 and IACO 0.12 on Bent Cigar (we map PSO-RRT -> pso, "
                      "IACO -> acor for the continuous problems, as planners.continuous.paper_values does).")
+    bc = data["curves"].get("bent_cigar", {})
+    for a, paper in pv.FIG7["bent_cigar"]["at_iteration_50"].items():
+        if a in bc:
+            ours = bc[a]["at_iteration_50"]
+            verdict = "reproduced" if ours <= 10 * paper else "NOT reproduced"
+            res.notes.append(f"Bent Cigar, {a} at iteration 50: ours {fmt(ours)} vs paper {paper:g} — {verdict}.")
+    de = bc.get("de-mmaco")
+    if de is not None:
+        res.notes.append(f"Bent Cigar, DE-MMACO final median {fmt(de['final_median'])} (paper: 'stabilised at 0').")
     return res
 
 
@@ -120,6 +129,7 @@ def fig8(ctx: BenchContext) -> ExperimentResult:
         rows.append({"planner": name, "found": sum(o["results"][name]["found"] for o in out), "runs": n,
                      "length_ratio_to_astar": fmt_pm(m, s, 4), "ratio_mean": m,
                      "length_vs_demmaco_percent": fmt_pm(mv, sv), "paper_vs_demmaco_percent": paper,
+                     "_mean_vs_de": mv if math.isfinite(mv) else None,
                      "heuristic": out[0]["results"][name]["heuristic"]})
         timing.append({"planner": name, "time_ms_mean": mean_std([o["results"][name]["time_ms"] for o in out])[0]})
         for i, o in enumerate(out):
@@ -136,6 +146,13 @@ def fig8(ctx: BenchContext) -> ExperimentResult:
                      f"PSO-RRT {prr['length_vs_demmaco_percent']} %. DE-MMACO's ratio to A* is "
                      f"{next(r for r in rows if r['planner'] == 'de-mmaco')['length_ratio_to_astar']} (paper: "
                      "'global shortest').")
+    for r, paper in ((iaco, 15.0), (prr, 13.0)):
+        m = r.get("_mean_vs_de")
+        if m is not None:
+            verdict = "reproduced" if abs(m - paper) <= 0.5 * paper else "NOT reproduced"
+            res.notes.append(f"{r['planner']}: {fmt(m)} % longer than DE-MMACO vs the paper's {paper:g} % — {verdict}.")
+    for r in rows:
+        r.pop("_mean_vs_de", None)
     return res
 
 

@@ -37,23 +37,35 @@ def table2(ctx: BenchContext) -> ExperimentResult:
 def _table2_verdicts(crow: list[dict], prow: list[dict]) -> list[str]:
     out = []
     by = {(r["row"], r["column"]): r for r in crow}
-    for key, label in (("square_wave_error", "square-wave error"), ("noise_error", "noise error")):
+    for key, label in (("square_wave_error", "square-wave error"), ("noise_error", "noise error"),
+                       ("delay_overshoot_delay_aware", "delay-aware overshoot")):
         d = by.get((key, "DME-DA"))
         if d is None:
             continue
         others = [r for (k, _), r in by.items() if k == key and r["column"] in ("PSO-GA-PID", "ACO-NN", "GA-SMC")]
-        better = [r["column"] for r in others if r["mean"] is not None and d["mean"] is not None
-                  and r["mean"] == r["mean"] and r["mean"] < d["mean"]]
+        better = [r["column"] for r in others if _finite(r["mean"]) and _finite(d["mean"]) and r["mean"] < d["mean"]]
         if better:
             out.append(f"NOT reproduced ({label}): {', '.join(better)} beat DME-DA on the mean "
                        f"(DME-DA {d['ours']}).")
         else:
             out.append(f"Reproduced in direction ({label}): DME-DA {d['ours']} is best among the four columns.")
     g = {(r["row"], r["column"]): r for r in prow}
+    succ = [r for r in prow if r["row"].endswith("_success")]
+    if succ and all(_finite(r["mean"]) and r["mean"] == 100.0 for r in succ):
+        out.append("NOT reproduced (success rates): every planner, including the baselines, solves every "
+                   "connected map and every replanning run (100 %); the paper's 82–98.5 % gaps do not appear.")
     de = g.get(("path_growth", "de-mmaco"))
     if de is not None:
-        out.append(f"Path growth: DE-MMACO {de['ours']} % over A* (paper 5.2 ± 0.12 %).")
+        out.append(f"Path growth: DE-MMACO {de['ours']} % over A* (paper 5.2 ± 0.12 %: ours is shorter, i.e. optimal "
+                   "on these maps); IACO and PSO-RRT rows give the baselines' growth.")
+    out.append("Time and memory are not comparable with the paper's MATLAB figures (125 ms, 45 MB): ours are "
+               "numba-compiled planning times and the tracemalloc peak of one planning call (Python "
+               "allocations only, not the process).")
     return out
+
+
+def _finite(v) -> bool:
+    return v is not None and isinstance(v, (int, float)) and v == v and abs(v) != float("inf")
 
 
 #: name -> experiment function (order = the order of ``all``).
