@@ -193,7 +193,9 @@ def table2_planning(ctx: BenchContext) -> tuple[list[dict], list[dict], list[dic
                                for c, v in paper.items())
         for p in PLANNERS:
             m, s, cnt = mean_std(vals[p])
-            row = {"row": key, "metric": pv.TABLE2[key]["label"], "unit": unit, "column": p, "ours": fmt_pm(m, s),
+            # 100·(L/L_A* − 1) of an optimal path is a rounding residue (~1e-14): show it as 0
+            shown = fmt_pm(round(m, 9), round(s, 9)) if key == "path_growth" and math.isfinite(m) else fmt_pm(m, s)
+            row = {"row": key, "metric": pv.TABLE2[key]["label"], "unit": unit, "column": p, "ours": shown,
                    "mean": m, "std": s, "n": cnt,
                    "p_vs_dmeda": None if p == "de-mmaco" else wilcoxon_p(vals[p], vals["de-mmaco"]),
                    "paper": paper_txt if p == "de-mmaco" else ""}

@@ -115,8 +115,6 @@ def fmt(value: Any, digits: int = 3) -> str:
     if isinstance(value, float) or isinstance(value, np.floating):
         if not math.isfinite(value):
             return "n/a"
-        if abs(value) < 1e-12:  # rounding residue (e.g. 100·(L/L_A* − 1) of an optimal path)
-            return "0"
         if value != 0 and (abs(value) < 1e-3 or abs(value) >= 1e5):
             return f"{value:.{digits}e}"
         return f"{value:.{digits}g}"
