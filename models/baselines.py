@@ -68,6 +68,7 @@ __all__ = [
     "smc_controller",
     "baseline_controller",
     "disturbance_estimate_function",
+    "controller_disturbance_estimate",
     "rbf_features",
     "delay_aware_gains",
     "high_frequency_gain",
@@ -317,6 +318,26 @@ def disturbance_estimate_function(name: str) -> ca.Function:
     k = ca.SX.sym("k", len(_PARAMS[name]))
     est = -terms(xc, y, vc, k)[3]
     return ca.Function("disturbance_estimate", [xc, y, vc, k], [est], ["xc", "y", "vc", "k"], ["d_hat"])
+
+
+def controller_disturbance_estimate(loop, result) -> np.ndarray:
+    """The velocity controller's own disturbance estimate (N, 2) along a simulated run.
+
+    DME-DA (or any controller that uses the ESO): the ESO's z2.  A baseline: its implied
+    estimate d̂ of :func:`disturbance_estimate_function` evaluated on the run's controller
+    states, measured velocities and commands, with the loop's nominal gains ``loop.p0``.
+    """
+    name = loop.controller.name
+    if loop.controller.uses_eso or name not in _TERMS:
+        return np.asarray(result.z2)
+    fun = disturbance_estimate_function(name).map(result.t.size)
+    first = loop.state_index(loop.controller.state_names[0])
+    n = loop.controller.n_states
+    xc = result.states[:, first:first + n].T
+    y = result.states[:, 3:5].T
+    vc = np.asarray(result.commands).T
+    k = np.asarray(loop.p0, dtype=float)[len(loop.parameter_names) - len(loop.controller.param_names):]
+    return np.asarray(fun(xc, y, vc, k)).T
 
 
 def high_frequency_gain(name: str, gains: dict[str, float]) -> dict[str, float]:

@@ -114,3 +114,26 @@ def test_bad_inputs():
         TuningProblem("dme-da")
     with pytest.raises(ConfigError, match="references"):
         TuningScenario(references=("square",))
+
+
+@pytest.mark.parametrize("name", ["pso-ga-pid", "aco-nn", "ga-smc"])
+def test_implied_disturbance_estimate_converges_to_truth(name):
+    """Each baseline's implied estimate d̂ tracks the true lumped disturbance on the v channel."""
+    from dmeda_ctrl.models.baselines import controller_disturbance_estimate
+    from dmeda_ctrl.models.closed_loop import closed_loop
+    from dmeda_ctrl.models.simulate import simulate
+
+    loop = closed_loop(reference="line", disturbance_spec="constant", velocity_controller=name)
+    result = simulate(loop, duration=15.0, dt=2e-3)
+    est = controller_disturbance_estimate(loop, result)
+    assert est.shape == result.z2.shape and est is not result.z2
+    tail = result.t > 10.0
+    assert np.max(np.abs(est[tail, 0] - result.xt[tail, 0])) < 0.05  # m/s², after settling
+
+
+def test_track_cli_scores_the_baselines_own_estimate(cli):
+    proc = cli("track", "--reference", "line", "--controller", "pso-ga-pid", "--duration", "8", "--json")
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    assert {"eso_disturbance_estimate_error_max", "disturbance_estimate_error_max"} <= set(data)
+    assert data["eso_disturbance_estimate_error_max"] != data["disturbance_estimate_error_max"]

@@ -97,17 +97,9 @@ def _loop(column: str, reference: str, disturbance: str, noise: float, delay: fl
 
 def estimate_series(column: str, loop, result) -> np.ndarray:
     """The controller's disturbance estimate (N, 2) on a simulated run (module docstring)."""
-    if column.startswith("dme-da"):
-        return np.asarray(result.z2)
-    from dmeda_ctrl.models.baselines import disturbance_estimate_function
+    from dmeda_ctrl.models.baselines import controller_disturbance_estimate
 
-    fun = disturbance_estimate_function(column).map(result.t.size)
-    n = loop.controller.n_states
-    xc = result.states[:, 9:9 + n].T
-    y = result.states[:, 3:5].T
-    vc = np.asarray(result.commands).T
-    k = np.asarray(loop.p0[16:], dtype=float)
-    return np.asarray(fun(xc, y, vc, k)).T
+    return controller_disturbance_estimate(loop, result)
 
 
 def _lateral_at(result, x_value: float) -> float:

@@ -112,6 +112,29 @@ def _text(payload: dict) -> str:
     ] + ([f"plot: {payload['plot']}"] if payload.get("plot") else []))
 
 
+def _controller_estimate_metrics(loop, result) -> dict:
+    """For a baseline (no ESO compensation): score its own implied disturbance estimate.
+
+    ``disturbance_estimate_error_*`` then describe the controller's estimate (as in the
+    paper's Fig. 10); the ESO that runs alongside is reported as ``eso_disturbance_estimate_error_*``.
+    """
+    if loop.controller.uses_eso:
+        return {}
+    from ..models.baselines import controller_disturbance_estimate
+    from ..models.metrics import tracking_metrics
+
+    estimate = controller_disturbance_estimate(loop, result)
+    if estimate is result.z2:
+        return {}
+    edges = loop.disturbance.profile.edges_until(result.t[-1])
+    own = tracking_metrics(result.t, result.states[:, :5], result.refs, z2=estimate, xt=result.xt,
+                           edges=edges, commands=result.commands).to_dict()
+    keys = ("disturbance_estimate_error_max", "disturbance_estimate_error_rms")
+    out = {f"eso_{k}": result.metrics.to_dict()[k] for k in keys}
+    out.update({k: own[k] for k in keys})
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the tracking simulation and report the metrics."""
     _check_args(args)
@@ -134,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
     result = simulate(loop, duration, dt=args.dt, method=args.method, seed=args.seed,
                       initial_offset=args.initial_offset)
     payload = dict(result.metrics.to_dict())
+    payload.update(_controller_estimate_metrics(loop, result))
     payload.update(controller=args.controller, reference=reference.name, disturbance=args.disturbance,
                    duration=float(duration), dt=args.dt, method=args.method, seed=args.seed,
                    noise=args.noise, delay=result.meta.get("delay", 0.0), delay_signal=args.delay_signal,
