@@ -26,7 +26,6 @@ kinematic model stays exactly time-invariant.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,6 +34,7 @@ import numpy as np
 
 from dmeda_ctrl.config import Config, ESOGains, KinematicGains, default_config
 from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.options import require_finite
 
 from .linearise import LinearisationResult, linearise
 
@@ -53,14 +53,8 @@ ERROR_STATE_NAMES = ("e_x", "e_y", "e_theta")
 TRACKING_STATE_NAMES = ERROR_STATE_NAMES + ("v", "omega", "z1_v", "z1_omega", "z2_v", "z2_omega")
 
 
-def _finite(name: str, value: float) -> float:
-    try:
-        val = float(value)
-    except (TypeError, ValueError):
-        raise AnalysisError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(val):
-        raise AnalysisError(f"{name} must be finite, got {value!r}")
-    return val
+def _finite(name: str, value: Any) -> float:
+    return require_finite(name, value, AnalysisError)
 
 
 def _reference(v_ref: float, omega_ref: float, heading: float) -> ca.DM:

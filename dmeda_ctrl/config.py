@@ -38,7 +38,6 @@ from .options import (
     from_mapping,
     require_finite,
     require_in_range,
-    require_nonnegative,
     require_positive,
 )
 

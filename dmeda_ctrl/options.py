@@ -79,21 +79,21 @@ def replace(obj: T, **changes: Any) -> T:
     return dataclasses.replace(obj, **changes)
 
 
-def _as_float(name: str, value: Any) -> float:
+def _as_float(name: str, value: Any, error: type[Exception] = ConfigError) -> float:
     if isinstance(value, bool):
-        raise ConfigError(f"{name} must be a number, got {value!r}")
+        raise error(f"{name} must be a number, got {value!r}")
     try:
         out = float(value)
     except (TypeError, ValueError):
-        raise ConfigError(f"{name} must be a number, got {value!r}") from None
+        raise error(f"{name} must be a number, got {value!r}") from None
     if not math.isfinite(out):
-        raise ConfigError(f"{name} must be finite, got {value!r}")
+        raise error(f"{name} must be finite, got {value!r}")
     return out
 
 
-def require_finite(name: str, value: Any) -> float:
-    """Return *value* as a finite float or raise :class:`ConfigError`."""
-    return _as_float(name, value)
+def require_finite(name: str, value: Any, error: type[Exception] = ConfigError) -> float:
+    """Return *value* as a finite float or raise *error* (default :class:`ConfigError`)."""
+    return _as_float(name, value, error)
 
 
 def require_positive(name: str, value: Any) -> float:

@@ -54,6 +54,7 @@ import numpy as np
 
 from dmeda_ctrl.config import RobotParameters
 from dmeda_ctrl.errors import ModelError
+from dmeda_ctrl.options import require_finite
 from dmeda_ctrl.models.plant import DISTURBANCE_INPUT_NAMES, PARAMETER_NAMES
 
 __all__ = [
@@ -155,15 +156,7 @@ class DerivedRobotModel:
 
 
 def _offset(name: str, value):
-    if value is None:
-        return None
-    try:
-        val = float(value)
-    except (TypeError, ValueError):
-        raise ModelError(f"{name} must be a number or None, got {value!r}") from None
-    if not np.isfinite(val):
-        raise ModelError(f"{name} must be finite, got {value!r}")
-    return val
+    return None if value is None else require_finite(name, value, ModelError)
 
 
 def _geometry(q, d, a, half_track):

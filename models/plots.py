@@ -21,7 +21,7 @@ from matplotlib.figure import Figure
 
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.io import atomic_path
-from dmeda_ctrl.models.metrics import position_error
+from dmeda_ctrl.models.metrics import _columns, position_error
 
 __all__ = [
     "tracking_figure",
@@ -35,15 +35,6 @@ def _new_figure(width: float, height: float) -> Figure:
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
-
-
-def _as2d(name: str, arr, n: int, width: int) -> np.ndarray:
-    a = np.asarray(arr, dtype=float)
-    if a.ndim == 1:
-        a = a.reshape(-1, 1)
-    if a.ndim != 2 or a.shape[0] != n or a.shape[1] < width:
-        raise AnalysisError(f"{name} must have shape ({n}, >= {width}), got {np.shape(arr)}")
-    return a
 
 
 def _plot_path(ax, states, refs, label="robot") -> None:
@@ -88,13 +79,13 @@ def tracking_figure(t, states, refs, commands=None, z2=None, xt=None,
     """
     t = np.asarray(t, dtype=float).ravel()
     n = t.size
-    st, rf = _as2d("states", states, n, 5), _as2d("refs", refs, n, 5)
-    cm = None if commands is None else _as2d("commands", commands, n, 2)
+    st, rf = _columns("states", states, n, 5), _columns("refs", refs, n, 5)
+    cm = None if commands is None else _columns("commands", commands, n, 2)
     if (z2 is None) != (xt is None):
         raise AnalysisError("give both z2 and xt to plot the disturbance estimate")
     zz = xx = None
     if z2 is not None:
-        zz, xx = _as2d("z2", z2, n, 1), _as2d("xt", xt, n, 1)
+        zz, xx = _columns("z2", z2, n, 1), _columns("xt", xt, n, 1)
     n_est = 0 if zz is None else min(zz.shape[1], xx.shape[1], 2)
     rows = 2 + (1 if n_est else 0)
     fig = _new_figure(11.0, 3.2 * rows)
@@ -133,14 +124,14 @@ def comparison_figure(t, runs: Mapping[str, np.ndarray], refs, title: str | None
     refs : array_like (N, >= 5)
     """
     t = np.asarray(t, dtype=float).ravel()
-    rf = _as2d("refs", refs, t.size, 5)
+    rf = _columns("refs", refs, t.size, 5)
     if not runs:
         raise AnalysisError("comparison_figure needs at least one run")
     fig = _new_figure(11.0, 4.0)
     ax_path, ax_err = fig.subplots(1, 2)
     ax_path.plot(rf[:, 0], rf[:, 1], "k--", lw=1.2, label="reference")
     for name, states in runs.items():
-        st = _as2d(f"runs[{name!r}]", states, t.size, 5)
+        st = _columns(f"runs[{name!r}]", states, t.size, 5)
         ax_path.plot(st[:, 0], st[:, 1], lw=1.2, label=name)
         ax_err.plot(t, position_error(t, st[:, 0], st[:, 1], rf[:, 0], rf[:, 1]), lw=1.2, label=name)
     ax_path.set_aspect("equal", adjustable="datalim")
@@ -159,7 +150,7 @@ def comparison_figure(t, runs: Mapping[str, np.ndarray], refs, title: str | None
 def disturbance_figure(t, z2, xt, edges: Iterable[float] = (), title: str | None = None) -> Figure:
     """ESO estimate vs true total disturbance and |error| (Fig. 10 style), v channel."""
     t = np.asarray(t, dtype=float).ravel()
-    zz, xx = _as2d("z2", z2, t.size, 1), _as2d("xt", xt, t.size, 1)
+    zz, xx = _columns("z2", z2, t.size, 1), _columns("xt", xt, t.size, 1)
     fig = _new_figure(10.0, 5.5)
     ax_top, ax_err = fig.subplots(2, 1, sharex=True)
     edges = tuple(edges)

@@ -46,6 +46,7 @@ import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.errors import ReferenceFileError
+from dmeda_ctrl.options import require_finite
 from dmeda_ctrl.io import atomic_write_text, dumps_json
 
 __all__ = [
@@ -172,13 +173,7 @@ def _analytic(name: str, t: ca.SX, ref: list, meta: dict) -> Reference:
 
 
 def _finite(name: str, value: Any) -> float:
-    try:
-        val = float(value)
-    except (TypeError, ValueError):
-        raise ReferenceFileError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(val):
-        raise ReferenceFileError(f"{name} must be finite, got {value!r}")
-    return val
+    return require_finite(name, value, ReferenceFileError)
 
 
 def line_reference(speed: float = 0.5, heading: float = 0.0,

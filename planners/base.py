@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.errors import ConfigError, MapError
+from dmeda_ctrl.rng import make_rng
 from dmeda_ctrl.options import check_unknown, from_mapping, require_nonnegative
 
 from .grid import GridMap
@@ -40,15 +41,6 @@ PLANNERS: dict[str, str] = {
     "iaco": "dmeda_ctrl.planners.iaco:IACOPlanner",
     "pso-rrt": "dmeda_ctrl.planners.psorrt:PSORRTPlanner",
 }
-
-
-def make_rng(seed: int | np.random.Generator | None) -> np.random.Generator:
-    """The one generator of a run: a Generator passes through, an int seeds a new one."""
-    if isinstance(seed, np.random.Generator):
-        return seed
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
-        raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
-    return np.random.default_rng(seed)
 
 
 @dataclass(frozen=True, eq=False)

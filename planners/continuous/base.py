@@ -24,6 +24,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from dmeda_ctrl.errors import ConfigError, PlanningError
+from dmeda_ctrl.rng import make_rng as as_generator
 from dmeda_ctrl.options import from_mapping
 
 from .problems import Problem, custom_problem
@@ -50,15 +51,6 @@ def require_int(name: str, value: Any, minimum: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
     return int(value)
-
-
-def as_generator(seed: int | np.random.Generator | None) -> np.random.Generator:
-    """One :class:`numpy.random.Generator` from an int seed (or pass a Generator through)."""
-    if isinstance(seed, np.random.Generator):
-        return seed
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
-        raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
-    return np.random.default_rng(seed)
 
 
 def reflect_into_bounds(X: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:

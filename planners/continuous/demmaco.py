@@ -288,7 +288,6 @@ class DEMMACO(Optimizer):
         p = run.problem
         ants = o.ants or max(8, 2 * (4 + int(3.0 * math.log(p.dim))))
         o = replace(o, ants=ants, archive=o.archive or ants)
-        rng = run.rng
         width = p.upper - p.lower
         # iteration 1: uniform ants fill the archive
         A = run.uniform(run.batch(max(o.ants, o.archive)))
