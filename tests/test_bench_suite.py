@@ -132,3 +132,12 @@ def test_bad_input(cli, tmp_path):
         run_bench(["fig12"], tmp_path / "y")
     with pytest.raises(ConfigError, match="executor must be one of"):
         Executor("threads")
+
+
+def test_bench_rejects_config_instead_of_ignoring_it(cli, tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[robot]\nmass = 25.0\n")
+    proc = cli("bench", "fig9", "--quick", "--config", str(cfg), "--out", str(tmp_path / "out"))
+    assert proc.returncode == 2
+    assert "--config is not supported" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()

@@ -57,6 +57,9 @@ def run(args: argparse.Namespace) -> int:
     from ..cli import emit
     from ..errors import ConfigError
 
+    if getattr(args, "config", None):
+        raise ConfigError("dmeda bench reproduces the paper with the default configuration; "
+                          "--config is not supported here (use dmeda track/report for other settings)")
     if args.seed < 0:
         raise ConfigError(f"--seed must be >= 0, got {args.seed}")
     if args.runs is not None and args.runs < 2:
