@@ -9,8 +9,15 @@ from pathlib import Path
 
 import matplotlib
 import pytest
+from hypothesis import settings
 
 matplotlib.use("Agg")
+
+# CI explores the same hypothesis examples on every run (a property failure there is
+# reproducible); locally each run draws new examples.
+settings.register_profile("ci", derandomize=True, deadline=None)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 REPO = Path(__file__).resolve().parents[1]
 #: Third-party benchmark data beside the checkout (may be absent outside the dev setup).
