@@ -222,6 +222,14 @@ class Planner:
                pheromone: np.ndarray | None) -> RawPlan:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def warm_up(self) -> "Planner":
+        """Solve a 3x3 problem once so the compiled kernels are loaded (numba compile or cache
+        load), so that a following ``solve`` measures planning, not loading. Returns self."""
+        from .grid import grid_map
+
+        self.solve(PlanningProblem(grid_map(np.zeros((3, 3))), (0, 0), (2, 2)), seed=0)
+        return self
+
     def solve(self, problem: PlanningProblem, seed: int | np.random.Generator | None = None,
               pheromone: np.ndarray | None = None) -> PlanResult:
         """Plan a path for *problem*.

@@ -35,7 +35,7 @@ def plan_stage(ctx) -> dict[str, Any]:
     grid, _ = random_connected_grid((size, size), 0.20, ctx.rng)
     problem = PlanningProblem(grid, (0, 0), (size - 1, size - 1))
     seed = int(ctx.rng.integers(0, 2**31 - 1))
-    best = planner("de-mmaco").solve(problem, seed=seed)
+    best = planner("de-mmaco").warm_up().solve(problem, seed=seed)
     optimum = planner("astar").solve(problem)
     traj = trajectory_from_path(best.path, cell_size=CELL_SIZE, v_max=0.5, a_max=0.5, omega_max=1.0,
                                 grid=grid, waypoints=best.smoothed_path,

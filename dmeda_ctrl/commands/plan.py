@@ -126,21 +126,11 @@ def _run_scenarios(args, grid, algo, emit) -> int:
     return 0
 
 
-def _warm_up(algo) -> None:
-    """Load the compiled kernels on a 3x3 map so ``time_ms`` measures planning, not numba loading."""
-    import numpy as np
-
-    from dmeda_ctrl.planners.base import PlanningProblem
-    from dmeda_ctrl.planners.grid import grid_map
-
-    algo.solve(PlanningProblem(grid_map(np.zeros((3, 3))), (0, 0), (2, 2)), seed=0)
-
-
 def _run_single(args, grid, algo, emit) -> int:
     from dmeda_ctrl.planners.base import PlanningProblem
 
     problem = PlanningProblem(grid, args.start, args.goal)
-    _warm_up(algo)
+    algo.warm_up()
     result = algo.solve(problem, seed=args.seed)
     payload = result.to_dict()
     payload["map"] = grid.name

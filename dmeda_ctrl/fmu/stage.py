@@ -53,6 +53,8 @@ def fmu_stage(ctx) -> dict[str, Any]:
     t_plant = 2.0 if ctx.quick else 10.0
     t_end = loop.reference.t_end
     t_loop = 3.0 if ctx.quick else (float(t_end - loop.t0) if t_end is not None else 20.0)
+    # whole communication steps: FMPy and the native simulator then share one time grid
+    t_loop = step * np.floor(t_loop / step + 1e-9)
 
     plant = export_plant_fmu(out / "robot_plant_me.fmu", ctx.config.robot, fmi=3)
     closed = export_closed_loop_fmu(out / "closed_loop_cs.fmu", loop=loop, fmi=2, fixed_step=step)
