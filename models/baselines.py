@@ -150,6 +150,24 @@ def _sat(x):
     return ca.fmin(ca.fmax(x, -1.0), 1.0)
 
 
+def _feedback_model(name: str, terms, config: Config | None, gains: dict[str, float] | None,
+                    state_names: tuple[str, ...], param_names: tuple[str, ...],
+                    meta: dict[str, str]) -> VelocityControllerModel:
+    """Velocity controller ``τ = B̄⁻¹M̄ (V̇_c + fb)`` with the feedback ``fb`` of *terms*."""
+    config = config or default_config()
+    g = _torque_gain(config)
+    gains = _complete(name, gains)
+
+    def build(xc, y, vc, dvc, z, k):
+        _, fb, xc_dot, _ = terms(xc, y, vc, k)
+        return ca.mtimes(g, dvc + fb), xc_dot
+
+    return velocity_controller_model(
+        name, build, state_names=state_names, param_names=param_names,
+        p0=[gains[n] for n in param_names], uses_eso=False,
+        meta={**meta, "gains": _source(name, gains)})
+
+
 # --------------------------------------------------------------------------- PID
 def _pid_terms(xc, y, vc, k):
     e = vc - y
@@ -175,19 +193,11 @@ def pid_controller(config: Config | None = None, gains: dict[str, float] | None 
     gains : dict, optional
         Values for :data:`PID_PARAM_NAMES` (default: stored tuned gains, else untuned).
     """
-    config = config or default_config()
-    g = _torque_gain(config)
-    gains = _complete("pso-ga-pid", gains)
-
-    def build(xc, y, vc, dvc, z, k):
-        _, fb, xc_dot, _ = _pid_terms(xc, y, vc, k)
-        return ca.mtimes(g, dvc + fb), xc_dot
-
-    return velocity_controller_model(
-        "pso-ga-pid", build, state_names=("pid_int_v", "pid_int_omega", "pid_filt_v", "pid_filt_omega"),
-        param_names=PID_PARAM_NAMES, p0=[gains[n] for n in PID_PARAM_NAMES], uses_eso=False,
-        meta={"law": "u = dVc + Kp e + Ki int(e) + Kd N (e - eta); tau = B^-1 M u",
-              "disturbance_estimate": "-Ki int(e)", "gains": _source("pso-ga-pid", gains)})
+    return _feedback_model(
+        "pso-ga-pid", _pid_terms, config, gains,
+        ("pid_int_v", "pid_int_omega", "pid_filt_v", "pid_filt_omega"), PID_PARAM_NAMES,
+        {"law": "u = dVc + Kp e + Ki int(e) + Kd N (e - eta); tau = B^-1 M u",
+         "disturbance_estimate": "-Ki int(e)"})
 
 
 # --------------------------------------------------------------------------- RBF NN
@@ -222,20 +232,11 @@ def _nn_terms(xc, y, vc, k):
 def rbf_nn_controller(config: Config | None = None, gains: dict[str, float] | None = None
                       ) -> VelocityControllerModel:
     """Adaptive RBF-network compensator (``"aco-nn"``), see the module docstring."""
-    config = config or default_config()
-    g = _torque_gain(config)
-    gains = _complete("aco-nn", gains)
-
-    def build(xc, y, vc, dvc, z, k):
-        _, fb, xc_dot, _ = _nn_terms(xc, y, vc, k)
-        return ca.mtimes(g, dvc + fb), xc_dot
-
-    return velocity_controller_model(
-        "aco-nn", build, state_names=NN_STATE_NAMES, param_names=NN_PARAM_NAMES,
-        p0=[gains[n] for n in NN_PARAM_NAMES], uses_eso=False,
-        meta={"law": "u = dVc + K e + W^T phi(y, e); dW = Gamma phi e - sigma W",
-              "centres": f"3x3 grid {_RBF_GRID} (normalised) + bias, scales {_RBF_SCALE}",
-              "disturbance_estimate": "-W^T phi", "gains": _source("aco-nn", gains)})
+    return _feedback_model(
+        "aco-nn", _nn_terms, config, gains, NN_STATE_NAMES, NN_PARAM_NAMES,
+        {"law": "u = dVc + K e + W^T phi(y, e); dW = Gamma phi e - sigma W",
+         "centres": f"3x3 grid {_RBF_GRID} (normalised) + bias, scales {_RBF_SCALE}",
+         "disturbance_estimate": "-W^T phi"})
 
 
 # --------------------------------------------------------------------------- SMC
@@ -254,19 +255,10 @@ def _smc_terms(xc, y, vc, k):
 def smc_controller(config: Config | None = None, gains: dict[str, float] | None = None
                    ) -> VelocityControllerModel:
     """Boundary-layer sliding-mode velocity controller (``"ga-smc"``), see the module docstring."""
-    config = config or default_config()
-    g = _torque_gain(config)
-    gains = _complete("ga-smc", gains)
-
-    def build(xc, y, vc, dvc, z, k):
-        _, fb, xc_dot, _ = _smc_terms(xc, y, vc, k)
-        return ca.mtimes(g, dvc + fb), xc_dot
-
-    return velocity_controller_model(
-        "ga-smc", build, state_names=("smc_int_v", "smc_int_omega"), param_names=SMC_PARAM_NAMES,
-        p0=[gains[n] for n in SMC_PARAM_NAMES], uses_eso=False,
-        meta={"law": "s = e + lambda int(e); u = dVc + lambda e + eta s + K sat(s/Phi)",
-              "disturbance_estimate": "-(eta s + K sat(s/Phi))", "gains": _source("ga-smc", gains)})
+    return _feedback_model(
+        "ga-smc", _smc_terms, config, gains, ("smc_int_v", "smc_int_omega"), SMC_PARAM_NAMES,
+        {"law": "s = e + lambda int(e); u = dVc + lambda e + eta s + K sat(s/Phi)",
+         "disturbance_estimate": "-(eta s + K sat(s/Phi))"})
 
 
 # --------------------------------------------------------------------------- helpers
