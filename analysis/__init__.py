@@ -19,8 +19,8 @@ The most used functions are importable from here (loaded lazily, so importing
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from dmeda_ctrl._lazy import lazy_exports
+
 
 _EXPORTS = {
     "linearise_along": "linearise", "LinearisationResult": "linearise",
@@ -32,13 +32,4 @@ _EXPORTS = {
     "write_report": "report", "analysis_stage": "report",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'dmeda_ctrl.analysis' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
+__all__, __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -29,8 +29,8 @@ and ``dmeda_ctrl.models.simulate`` are the modules)::
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from dmeda_ctrl._lazy import lazy_exports
+
 
 _EXPORTS: dict[str, tuple[str, ...]] = {
     "plant": ("STATE_NAMES", "INPUT_NAMES", "PARAMETER_NAMES", "DISTURBANCE_INPUT_NAMES",
@@ -61,19 +61,5 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "demo_stage": ("track_stage",),
 }
 
-_OWNER = {name: module for module, names in _EXPORTS.items() for name in names}
-
-__all__ = sorted(_OWNER)
-
-
-def __getattr__(name: str) -> Any:
-    module = _OWNER.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__, {name: module for module, names in _EXPORTS.items() for name in names})

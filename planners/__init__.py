@@ -16,8 +16,8 @@ The names below are imported lazily so ``import dmeda_ctrl.planners`` stays chea
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from dmeda_ctrl._lazy import lazy_exports
+
 
 _EXPORTS = {
     "GridMap": "grid", "grid_map": "grid", "octile_distance": "grid",
@@ -32,14 +32,4 @@ _EXPORTS = {
     "replanning_benchmark": "benchmark", "run_scenarios": "benchmark",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_EXPORTS))
+__all__, __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

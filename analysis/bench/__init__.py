@@ -20,16 +20,7 @@ Example::
 
 from __future__ import annotations
 
-__all__ = ["run_bench", "executor", "EXPERIMENTS"]
+from dmeda_ctrl._lazy import lazy_exports
 
-
-def __getattr__(name: str):
-    if name in ("run_bench", "EXPERIMENTS"):
-        from . import experiments
-
-        return getattr(experiments, name)
-    if name == "executor":
-        from .runner import executor
-
-        return executor
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__, {"run_bench": "experiments", "EXPERIMENTS": "experiments", "executor": "runner"})

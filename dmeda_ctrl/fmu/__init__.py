@@ -11,18 +11,10 @@ Public API (imported lazily, so ``import dmeda_ctrl.fmu`` stays cheap):
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
-__all__ = ["export_plant_fmu", "export_closed_loop_fmu", "open_fmu", "inspect_fmu",
-           "simulate_with_fmpy", "input_table", "cosimulate", "cosim_benchmark", "fmu_stage"]
+from dmeda_ctrl._lazy import lazy_exports
 
 _WHERE = {"export_plant_fmu": "export", "export_closed_loop_fmu": "export", "open_fmu": "reader",
           "inspect_fmu": "reader", "simulate_with_fmpy": "simulate", "input_table": "simulate",
           "cosimulate": "master", "cosim_benchmark": "benchmark", "fmu_stage": "stage"}
 
-
-def __getattr__(name: str) -> Any:
-    if name in _WHERE:
-        return getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__all__, __getattr__, __dir__ = lazy_exports(__name__, _WHERE)
