@@ -12,7 +12,7 @@ frequency      frequency responses and the report's figures
 report         the self-contained HTML report and the demo stage
 
 The most used functions are importable from here (loaded lazily, so importing
-``dmeda_ctrl.analysis.bench`` does not pull in python-control). ``linearise`` and
+``dmeda_ctrl.bench`` does not pull in python-control). ``linearise`` and
 ``stability`` are also module names: import those functions from their modules
 (``from dmeda_ctrl.analysis.linearise import linearise``).
 """
@@ -29,7 +29,7 @@ _EXPORTS = {
     "loop_analysis": "loops", "LoopAnalysis": "loops",
     "analyse_observer": "observer", "observer_sweep": "observer", "recommend_bandwidth": "observer",
     "ObserverAnalysis": "observer",
-    "write_report": "report", "analysis_stage": "report",
+    "write_report": "report",
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

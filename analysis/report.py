@@ -31,7 +31,7 @@ from .loops import loop_analysis
 from .observer import SquareWaveSpec, analyse_observer, observer_sweep, recommend_bandwidth
 from .stability import stability
 
-__all__ = ["ReportResult", "build_report_data", "write_report", "analysis_stage", "eso_choice"]
+__all__ = ["ReportResult", "build_report_data", "write_report", "eso_choice"]
 
 
 def eso_choice(choice: str | ESOGains, config: Config | None = None) -> ESOGains:
@@ -411,16 +411,3 @@ def write_report(out_dir: str | os.PathLike[str], config: Config | None = None, 
         for name, fig in data.figures.items():
             files.append(atomic_write_bytes(out / f"{name}.svg", fq.figure_svg(fig)))
     return ReportResult(html=files[0], files=tuple(files), summary=data.summary, seconds=time.perf_counter() - t0)
-
-
-def analysis_stage(ctx: Any) -> dict[str, Any]:
-    """Demo stage: write the analysis report of ``ctx.config`` into ``ctx.out/report/``."""
-    res = write_report(Path(ctx.out) / "report", config=ctx.config, eso="config", quick=bool(ctx.quick))
-    s = res.summary
-    rel = [str(Path("report") / f.name) for f in res.files]
-    rec = s["recommendation"]
-    return {"files": rel, "stable": s["stable"], "verdict": s["verdict"],
-            "phase_margin_v_deg": s["margins"]["v"]["phase_margin_deg"],
-            "phase_margin_omega_deg": s["margins"]["omega"]["phase_margin_deg"],
-            "delay_margin_v_s": s["margins"]["v"]["delay_margin_s"],
-            "recommended_eso_bandwidth_rad_s": rec["bandwidth_rad_s"], "seconds": res.seconds}

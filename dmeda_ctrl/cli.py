@@ -17,29 +17,23 @@ only with ``-v``.
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 import traceback
 from collections.abc import Callable, Mapping, Sequence
+from types import ModuleType
 from typing import Any, NoReturn
 
 from ._version import __version__
 from .errors import DmedaError, is_input_error
 from .io import dumps_json
+from .registry import Registry
 
 __all__ = ["COMMANDS", "main", "build_parser", "emit", "parse_point", "ArgumentParser"]
 
-#: Subcommand name -> module implementing it.
-COMMANDS: dict[str, str] = {
-    "plan": "dmeda_ctrl.commands.plan",
-    "optimize": "dmeda_ctrl.commands.optimize",
-    "track": "dmeda_ctrl.commands.track",
-    "analyse": "dmeda_ctrl.commands.analyse",
-    "report": "dmeda_ctrl.commands.report",
-    "fmu": "dmeda_ctrl.commands.fmu",
-    "bench": "dmeda_ctrl.commands.bench",
-    "demo": "dmeda_ctrl.commands.demo",
-}
+#: Subcommand name -> module implementing it (imported when the parser is built).
+COMMANDS: Registry[ModuleType] = Registry("command", normalise_names=False)
+for _name in ("plan", "optimize", "track", "analyse", "report", "fmu", "bench", "demo"):
+    COMMANDS.register(_name, f"dmeda_ctrl.commands.{_name}")
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -71,8 +65,7 @@ def build_parser() -> ArgumentParser:
     parser.add_argument("--version", action="version", version=f"dmeda {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=ArgumentParser)
     sub.required = True
-    for name, module_name in COMMANDS.items():
-        module = importlib.import_module(module_name)
+    for name, module in COMMANDS.items():
         p = sub.add_parser(name, help=module.HELP, description=module.HELP, parents=[common])
         module.add_arguments(p)
         p.set_defaults(_run=module.run)

@@ -14,6 +14,8 @@ import math
 from collections.abc import Iterable, Mapping
 from typing import Any, TypeVar
 
+import numpy as np
+
 from .errors import ConfigError
 
 __all__ = [
@@ -25,6 +27,9 @@ __all__ = [
     "require_positive",
     "require_nonnegative",
     "require_in_range",
+    "require_int",
+    "require_bool",
+    "require_choice",
     "as_float_tuple",
 ]
 
@@ -92,48 +97,206 @@ def _as_float(name: str, value: Any, error: type[Exception] = ConfigError) -> fl
 
 
 def require_finite(name: str, value: Any, error: type[Exception] = ConfigError) -> float:
-    """Return *value* as a finite float or raise *error* (default :class:`ConfigError`)."""
+    """Return *value* as a finite float.
+
+    Parameters
+    ----------
+    name : str
+        Name of the value in the message (an option, a field, ``--flag``).
+    value : object
+        The value to check.
+    error : type of Exception
+        Raised when the check fails (default :class:`ConfigError`).
+
+    Returns
+    -------
+    float
+    """
     return _as_float(name, value, error)
 
 
-def require_positive(name: str, value: Any) -> float:
-    """Return *value* as a finite float > 0 or raise :class:`ConfigError`."""
-    out = _as_float(name, value)
+def require_positive(name: str, value: Any, error: type[Exception] = ConfigError) -> float:
+    """Return *value* as a finite float > 0 (see :func:`require_finite` for the arguments).
+
+    Parameters
+    ----------
+    name : str
+        Name in the message.
+    value : object
+        The value.
+    error : type of Exception
+        Raised when the check fails.
+
+    Returns
+    -------
+    float
+    """
+    out = _as_float(name, value, error)
     if out <= 0.0:
-        raise ConfigError(f"{name} must be > 0, got {value!r}")
+        raise error(f"{name} must be > 0, got {value!r}")
     return out
 
 
-def require_nonnegative(name: str, value: Any) -> float:
-    """Return *value* as a finite float >= 0 or raise :class:`ConfigError`."""
-    out = _as_float(name, value)
+def require_nonnegative(name: str, value: Any, error: type[Exception] = ConfigError) -> float:
+    """Return *value* as a finite float >= 0.
+
+    Parameters
+    ----------
+    name : str
+        Name in the message.
+    value : object
+        The value.
+    error : type of Exception
+        Raised when the check fails.
+
+    Returns
+    -------
+    float
+    """
+    out = _as_float(name, value, error)
     if out < 0.0:
-        raise ConfigError(f"{name} must be >= 0, got {value!r}")
+        raise error(f"{name} must be >= 0, got {value!r}")
     return out
 
 
-def require_in_range(name: str, value: Any, low: float, high: float,
-                     low_open: bool = False, high_open: bool = False) -> float:
-    """Return *value* as a float inside [low, high] (ends optionally open)."""
-    out = _as_float(name, value)
+def require_in_range(name: str, value: Any, low: float, high: float, low_open: bool = False,
+                     high_open: bool = False, error: type[Exception] = ConfigError) -> float:
+    """Return *value* as a float inside [low, high] (ends optionally open).
+
+    Parameters
+    ----------
+    name : str
+        Name in the message.
+    value : object
+        The value.
+    low, high : float
+        Bounds.
+    low_open, high_open : bool
+        Exclude the bound itself.
+    error : type of Exception
+        Raised when the check fails.
+
+    Returns
+    -------
+    float
+    """
+    out = _as_float(name, value, error)
     too_low = out <= low if low_open else out < low
     too_high = out >= high if high_open else out > high
     if too_low or too_high:
         lb = "(" if low_open else "["
         hb = ")" if high_open else "]"
-        raise ConfigError(f"{name} must be in {lb}{low}, {high}{hb}, got {value!r}")
+        raise error(f"{name} must be in {lb}{low}, {high}{hb}, got {value!r}")
     return out
 
 
-def as_float_tuple(name: str, value: Any, length: int, nonnegative: bool = False) -> tuple[float, ...]:
-    """Return *value* as a tuple of *length* finite floats."""
+def require_int(name: str, value: Any, low: int | None = None, high: int | None = None,
+                error: type[Exception] = ConfigError) -> int:
+    """Return *value* as an int inside [low, high] (either bound optional).
+
+    Booleans and non-integral numbers are refused.
+
+    Parameters
+    ----------
+    name : str
+        Name in the message.
+    value : object
+        The value (``int`` or a NumPy integer).
+    low, high : int, optional
+        Inclusive bounds.
+    error : type of Exception
+        Raised when the check fails.
+
+    Returns
+    -------
+    int
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise error(f"{name} must be an integer, got {value!r}")
+    out = int(value)
+    if low is not None and out < low:
+        raise error(f"{name} must be an integer >= {low}, got {value!r}")
+    if high is not None and out > high:
+        raise error(f"{name} must be an integer <= {high}, got {value!r}")
+    return out
+
+
+def require_bool(name: str, value: Any, error: type[Exception] = ConfigError) -> bool:
+    """Return *value* if it is a boolean (Python or NumPy).
+
+    Parameters
+    ----------
+    name : str
+        Name in the message.
+    value : object
+        The value.
+    error : type of Exception
+        Raised when the check fails.
+
+    Returns
+    -------
+    bool
+    """
+    if not isinstance(value, (bool, np.bool_)):
+        raise error(f"{name} must be true or false, got {value!r}")
+    return bool(value)
+
+
+def require_choice(name: str, value: Any, choices: Iterable[str],
+                   error: type[Exception] = ConfigError) -> str:
+    """Return *value* if it is one of *choices*, else raise with a "did you mean".
+
+    Parameters
+    ----------
+    name : str
+        Name in the message.
+    value : object
+        The value.
+    choices : iterable of str
+        Accepted values.
+    error : type of Exception
+        Raised when the check fails.
+
+    Returns
+    -------
+    str
+    """
+    valid = [str(c) for c in choices]
+    if isinstance(value, str) and value in valid:
+        return value
+    close = difflib.get_close_matches(str(value), valid, n=1)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    raise error(f"{name} must be one of {', '.join(valid)}, got {value!r}{hint}")
+
+
+def as_float_tuple(name: str, value: Any, length: int, nonnegative: bool = False,
+                   error: type[Exception] = ConfigError) -> tuple[float, ...]:
+    """Return *value* as a tuple of *length* finite floats (a scalar is repeated).
+
+    Parameters
+    ----------
+    name : str
+        Name in the message.
+    value : number or sequence
+        The value(s).
+    length : int
+        Required number of entries.
+    nonnegative : bool
+        Also require every entry >= 0.
+    error : type of Exception
+        Raised when the check fails.
+
+    Returns
+    -------
+    tuple of float
+    """
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         value = (value,) * length
     try:
         items = list(value)
     except TypeError:
-        raise ConfigError(f"{name} must be a list of {length} numbers, got {value!r}") from None
+        raise error(f"{name} must be a list of {length} numbers, got {value!r}") from None
     if len(items) != length:
-        raise ConfigError(f"{name} must have {length} entries, got {len(items)}")
+        raise error(f"{name} must have {length} entries, got {len(items)}")
     check = require_nonnegative if nonnegative else require_finite
-    return tuple(check(f"{name}[{i}]", v) for i, v in enumerate(items))
+    return tuple(check(f"{name}[{i}]", v, error) for i, v in enumerate(items))

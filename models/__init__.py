@@ -15,7 +15,6 @@ simulate     compiled fixed-step RK4 and CVODES simulation, SimulationResult
 compiled     C code generation + cached compilation of CasADi Functions
 metrics      tracking metrics;  plots: tracking figures
 benchmark    speed benchmark of the closed-loop simulation
-demo_stage   the tracking stage of ``dmeda demo``
 
 Every public name of these modules is re-exported here and imported lazily on first use
 (so ``import dmeda_ctrl.models`` stays cheap), e.g.
@@ -58,7 +57,6 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
                  "fixed_step_simulator", "output_function"),
     "compiled": ("CompiledFunction", "compile_function", "cache_dir", "DEFAULT_FLAGS"),
     "benchmark": ("speed_benchmark", "numpy_closed_loop_rhs", "PaperLoopConstants"),
-    "demo_stage": ("track_stage",),
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(

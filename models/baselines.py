@@ -32,7 +32,7 @@ centres over (measured velocity, error) plus a bias unit)::
 
 Gains are closed-loop parameters (tuners pass new values in ``p``).  The factories use the
 tuned gains stored in ``models/data/tuned_gains.json`` (written by
-``python -m dmeda_ctrl.models.tuning``) when present, else the untuned starting points
+``python -m dmeda_ctrl.bench.tuning``) when present, else the untuned starting points
 :data:`UNTUNED_GAINS`.  :func:`disturbance_estimate_function` gives ``d̂`` as a CasADi
 Function of the controller's inputs, so benchmarks can evaluate it on a simulated run.
 """
@@ -51,7 +51,7 @@ import numpy as np
 from dmeda_ctrl.config import Config, default_config
 from dmeda_ctrl.errors import ModelError
 
-from .velocity import VelocityControllerModel, nominal_input_matrix, register_velocity_controller, \
+from .velocity import VelocityControllerModel, nominal_input_matrix, \
     velocity_controller_model
 
 __all__ = [
@@ -67,6 +67,9 @@ __all__ = [
     "rbf_nn_controller",
     "smc_controller",
     "baseline_controller",
+    "pso_ga_pid_controller",
+    "aco_nn_controller",
+    "ga_smc_controller",
     "disturbance_estimate_function",
     "controller_disturbance_estimate",
     "rbf_features",
@@ -386,17 +389,46 @@ def delay_aware_gains(name: str, gains: dict[str, float], delay: float, margin: 
     return g
 
 
-def _factory(name: str):
-    def factory(config: Config) -> VelocityControllerModel:
-        return baseline_controller(name, config)
+def pso_ga_pid_controller(config: Config) -> VelocityControllerModel:
+    """The PSO-GA-PID baseline with its stored tuned gains (registry factory).
 
-    factory.__name__ = f"{name.replace('-', '_')}_factory"
-    return factory
+    Parameters
+    ----------
+    config : Config
+        Configuration (nominal robot parameters).
+
+    Returns
+    -------
+    VelocityControllerModel
+    """
+    return baseline_controller("pso-ga-pid", config)
 
 
-def _register(names: Sequence[str] = BASELINE_NAMES) -> None:
-    for n in names:
-        register_velocity_controller(n, _factory(n))
+def aco_nn_controller(config: Config) -> VelocityControllerModel:
+    """The ACO-NN baseline with its stored tuned gains (registry factory).
+
+    Parameters
+    ----------
+    config : Config
+        Configuration (nominal robot parameters).
+
+    Returns
+    -------
+    VelocityControllerModel
+    """
+    return baseline_controller("aco-nn", config)
 
 
-_register()
+def ga_smc_controller(config: Config) -> VelocityControllerModel:
+    """The GA-SMC baseline with its stored tuned gains (registry factory).
+
+    Parameters
+    ----------
+    config : Config
+        Configuration (nominal robot parameters).
+
+    Returns
+    -------
+    VelocityControllerModel
+    """
+    return baseline_controller("ga-smc", config)

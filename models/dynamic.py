@@ -19,7 +19,6 @@ from dmeda_ctrl.config import Config, default_config
 from .velocity import (
     VelocityControllerModel,
     nominal_input_matrix,
-    register_velocity_controller,
     velocity_controller_model,
 )
 
@@ -69,5 +68,3 @@ def dme_da_controller(config: Config | None = None, compensate: bool = True) -> 
         uses_eso=compensate,
         meta={"law": "tau = B^-1 M (dVc + Kf (Vc - V) - z2)"})
 
-
-register_velocity_controller("dme-da", dme_da_controller)

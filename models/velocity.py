@@ -39,8 +39,9 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from dmeda_ctrl.config import Config
+from dmeda_ctrl.config import Config, default_config
 from dmeda_ctrl.errors import ModelError
+from dmeda_ctrl.registry import Registry
 
 __all__ = [
     "VELOCITY_CONTROLLER_INPUTS",
@@ -174,51 +175,67 @@ def nominal_input_matrix(config: Config) -> tuple[np.ndarray, np.ndarray]:
     return mbar, bbar
 
 
-#: Registry: controller name -> ``factory(config) -> VelocityControllerModel``.
-VELOCITY_CONTROLLERS: dict[str, Callable[[Config], VelocityControllerModel]] = {}
-
-#: Modules imported lazily on lookup so that they can register their controllers.
-_PROVIDERS = ("dmeda_ctrl.models.dynamic", "dmeda_ctrl.models.baselines")
+#: Registry: controller name -> ``factory(config) -> VelocityControllerModel`` (the built-in
+#: entries are lazy "module:function" strings, imported on first use).
+VELOCITY_CONTROLLERS: Registry[Callable[[Config], VelocityControllerModel]] = Registry(
+    "controller", error=ModelError)
+VELOCITY_CONTROLLERS.register("dme-da", "dmeda_ctrl.models.dynamic:dme_da_controller", aliases=("dmeda",),
+                              help="DME-DA: Kanayama + dynamic controller + ESO compensation")
+VELOCITY_CONTROLLERS.register("pso-ga-pid", "dmeda_ctrl.models.baselines:pso_ga_pid_controller",
+                              help="PID velocity loops, gains tuned by PSO-GA")
+VELOCITY_CONTROLLERS.register("aco-nn", "dmeda_ctrl.models.baselines:aco_nn_controller",
+                              help="RBF neural-network compensator, tuned by continuous ACO")
+VELOCITY_CONTROLLERS.register("ga-smc", "dmeda_ctrl.models.baselines:ga_smc_controller",
+                              help="sliding-mode velocity controller, tuned by a GA")
 
 
 def register_velocity_controller(name: str, factory: Callable[[Config], VelocityControllerModel]
                                  ) -> Callable[[Config], VelocityControllerModel]:
-    """Register *factory* under *name* (overwrites an existing entry); returns *factory*."""
-    VELOCITY_CONTROLLERS[str(name)] = factory
+    """Register *factory* under *name* (replacing an existing entry).
+
+    Parameters
+    ----------
+    name : str
+        Controller name (as ``dmeda track --controller`` takes it).
+    factory : callable
+        ``factory(config) -> VelocityControllerModel``.
+
+    Returns
+    -------
+    callable
+        *factory*.
+    """
+    VELOCITY_CONTROLLERS.register(name, factory, replace=True)
     return factory
 
 
-def _load_providers() -> None:
-    import importlib
-
-    for module in _PROVIDERS:
-        try:
-            importlib.import_module(module)
-        except ModuleNotFoundError as exc:
-            if exc.name != module:  # a genuine missing dependency inside the module
-                raise
-
-
 def available_velocity_controllers() -> tuple[str, ...]:
-    """Names of the registered velocity controllers (sorted, ``"dme-da"`` first)."""
-    _load_providers()
-    names = sorted(VELOCITY_CONTROLLERS)
-    return tuple(sorted(names, key=lambda n: n != "dme-da"))
+    """Names of the registered velocity controllers (registration order, ``"dme-da"`` first).
+
+    Returns
+    -------
+    tuple of str
+    """
+    return VELOCITY_CONTROLLERS.names()
 
 
 def get_velocity_controller(name: str, config: Config | None = None) -> VelocityControllerModel:
     """Build the registered controller *name* for *config*.
 
+    Parameters
+    ----------
+    name : str
+        Registered name (see :func:`available_velocity_controllers`).
+    config : Config, optional
+        Configuration (default :func:`~dmeda_ctrl.config.default_config`).
+
+    Returns
+    -------
+    VelocityControllerModel
+
     Raises
     ------
     ModelError
-        ``controller 'x' is not available; available: ...``.
+        Unknown name (the message lists the valid ones and the closest match).
     """
-    from dmeda_ctrl.config import default_config
-
-    _load_providers()
-    factory = VELOCITY_CONTROLLERS.get(str(name))
-    if factory is None:
-        raise ModelError(f"controller {name!r} is not available; available: "
-                         f"{', '.join(available_velocity_controllers())}")
-    return factory(config or default_config())
+    return VELOCITY_CONTROLLERS[name](config or default_config())

@@ -1,4 +1,4 @@
-"""dmeda_ctrl.planners: grid maps, A*, MMAS, DE-MMACO, baselines, trajectories, continuous optimisers.
+"""dmeda_ctrl.planners: grid maps, A*, MMAS, DE-MMACO, baselines, trajectories.
 
 Discrete planning (one interface for every algorithm)::
 
@@ -10,7 +10,7 @@ Discrete planning (one interface for every algorithm)::
 Modules: :mod:`.grid` (GridMap), :mod:`.mapio` (readers/writers, scenarios), :mod:`.astar`,
 :mod:`.antwalk` (compiled ant walks), :mod:`.mmas`, :mod:`.demmaco`, :mod:`.iaco`,
 :mod:`.psorrt`, :mod:`.postprocess`, :mod:`.trajectory`, :mod:`.replanning`, :mod:`.plot`,
-:mod:`.benchmark`, :mod:`.demo_stage`; continuous optimisers in :mod:`.continuous`.
+:mod:`.benchmark`.  The continuous optimisers are in :mod:`dmeda_ctrl.optim`.
 The names below are imported lazily so ``import dmeda_ctrl.planners`` stays cheap.
 """
 

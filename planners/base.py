@@ -12,7 +12,6 @@ Euclidean length of the line-of-sight shortcut of that path (``smoothed_length``
 
 from __future__ import annotations
 
-import importlib
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -24,6 +23,8 @@ import numpy as np
 from dmeda_ctrl.errors import ConfigError, MapError
 from dmeda_ctrl.rng import make_rng
 from dmeda_ctrl.options import check_unknown, from_mapping, require_nonnegative
+from dmeda_ctrl.registry import Registry
+from dmeda_ctrl.termination import Termination
 
 from .grid import GridMap
 
@@ -33,14 +34,16 @@ __all__ = ["PlanningProblem", "PlanResult", "Termination", "Planner", "RawPlan",
 #: η choices of the ant planners (DESIGN.md §6, §10).
 HEURISTICS = ("local", "goal", "field")
 
-#: Algorithm name -> "module:Class" (resolved lazily so importing the base stays cheap).
-PLANNERS: dict[str, str] = {
-    "astar": "dmeda_ctrl.planners.astar:AStarPlanner",
-    "mmas": "dmeda_ctrl.planners.mmas:MMASPlanner",
-    "de-mmaco": "dmeda_ctrl.planners.demmaco:DEMMACOPlanner",
-    "iaco": "dmeda_ctrl.planners.iaco:IACOPlanner",
-    "pso-rrt": "dmeda_ctrl.planners.psorrt:PSORRTPlanner",
-}
+#: Algorithm name -> planner class (lazy "module:Class" entries keep importing the base cheap).
+PLANNERS: Registry[type[Planner]] = Registry("planner")
+PLANNERS.register("astar", "dmeda_ctrl.planners.astar:AStarPlanner", aliases=("a*", "a-star"),
+                  help="A* with the octile heuristic (the optimum)")
+PLANNERS.register("mmas", "dmeda_ctrl.planners.mmas:MMASPlanner", help="Max-Min Ant System")
+PLANNERS.register("de-mmaco", "dmeda_ctrl.planners.demmaco:DEMMACOPlanner", aliases=("demmaco",),
+                  help="DE-MMACO: differential evolution over MMAS parameters")
+PLANNERS.register("iaco", "dmeda_ctrl.planners.iaco:IACOPlanner", help="improved ant colony (AS + elitism)")
+PLANNERS.register("pso-rrt", "dmeda_ctrl.planners.psorrt:PSORRTPlanner", aliases=("psorrt",),
+                  help="grid RRT with PSO-tuned bias and step")
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,42 +77,6 @@ class PlanningProblem:
     def goal_index(self) -> int:
         """Linear index of the goal."""
         return self.grid.index(self.goal)
-
-
-@dataclass(frozen=True)
-class Termination:
-    """When an iterative planner stops (whichever comes first).
-
-    Attributes
-    ----------
-    max_iterations : int
-        Iterations (colony iterations, DE generations, PSO iterations).
-    stagnation : int or None
-        Stop after this many iterations without improving the best length.
-    time_limit : float or None
-        Wall-clock limit in seconds (checked between iterations).
-    """
-
-    max_iterations: int = 100
-    stagnation: int | None = 20
-    time_limit: float | None = None
-
-    def __post_init__(self) -> None:
-        if isinstance(self.max_iterations, bool) or int(self.max_iterations) != self.max_iterations \
-                or self.max_iterations < 1:
-            raise ConfigError(f"max_iterations must be an integer >= 1, got {self.max_iterations!r}")
-        if self.stagnation is not None and (int(self.stagnation) != self.stagnation or self.stagnation < 1):
-            raise ConfigError(f"stagnation must be an integer >= 1 or None, got {self.stagnation!r}")
-        if self.time_limit is not None:
-            require_nonnegative("time_limit", self.time_limit)
-
-    def done(self, iteration: int, since_improvement: int, elapsed: float) -> bool:
-        """Whether to stop after *iteration* (1-based) iterations."""
-        if iteration >= self.max_iterations:
-            return True
-        if self.stagnation is not None and since_improvement >= self.stagnation:
-            return True
-        return self.time_limit is not None and elapsed >= self.time_limit
 
 
 @dataclass(frozen=True)
@@ -198,7 +165,7 @@ class Planner:
 
     name: str = "planner"
     Options: type = object
-    default_termination: Termination = Termination()
+    default_termination: Termination = Termination(max_iterations=100, stagnation=20)
 
     def __init__(self, options: Any = None, termination: Termination | Mapping[str, Any] | None = None,
                  **overrides: Any) -> None:
@@ -282,9 +249,7 @@ class Planner:
 
 def planner_class(name: str) -> type[Planner]:
     """The planner class registered under *name* (:class:`ConfigError` with "did you mean")."""
-    check_unknown([name], PLANNERS, "planner names")
-    module_name, cls_name = PLANNERS[name].split(":")
-    return getattr(importlib.import_module(module_name), cls_name)
+    return PLANNERS[name]
 
 
 def planner(name: str, options: Any = None, termination: Termination | Mapping[str, Any] | None = None,
@@ -304,20 +269,6 @@ def check_heuristic(value: str) -> str:
     if value not in HEURISTICS:
         check_unknown([value], HEURISTICS, "heuristics")
     return value
-
-
-def check_bool(name: str, value: Any) -> bool:
-    """Validate a boolean option."""
-    if not isinstance(value, (bool, np.bool_)):
-        raise ConfigError(f"{name} must be true or false, got {value!r}")
-    return bool(value)
-
-
-def as_int(name: str, value: Any, low: int = 1) -> int:
-    """Validate an integer option >= *low*."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
-    return int(value)
 
 
 def cells_of(grid: GridMap, path: Sequence[int]) -> list[tuple[int, ...]]:

@@ -26,9 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.options import require_in_range, require_positive
+from dmeda_ctrl.options import require_bool, require_in_range, require_int, require_positive
 
-from .base import Planner, PlanningProblem, RawPlan, Termination, as_int, check_bool, check_heuristic
+from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic
 from .mmas import mmas_episode, new_colony
 
 __all__ = ["DEMMACOOptions", "DEMMACOPlanner", "PARAMETER_NAMES"]
@@ -73,10 +73,10 @@ class DEMMACOOptions:
     local_search: bool = False
 
     def __post_init__(self) -> None:
-        as_int("population", self.population, low=4)
-        check_bool("local_search", self.local_search)
-        as_int("n_ants", self.n_ants)
-        as_int("episode_iterations", self.episode_iterations)
+        require_int("population", self.population, 4)
+        require_bool("local_search", self.local_search)
+        require_int("n_ants", self.n_ants, 1)
+        require_int("episode_iterations", self.episode_iterations, 1)
         try:
             box = tuple((float(lo), float(hi)) for lo, hi in self.bounds)
         except (TypeError, ValueError):

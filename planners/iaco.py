@@ -22,10 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dmeda_ctrl.options import require_in_range, require_nonnegative, require_positive
+from dmeda_ctrl.options import require_bool, require_in_range, require_int, require_nonnegative, require_positive
 
 from .antwalk import Colony, deposit_many
-from .base import Planner, PlanningProblem, RawPlan, Termination, as_int, check_bool, check_heuristic
+from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic
 from .grid import octile_distance
 
 __all__ = ["IACOOptions", "IACOPlanner"]
@@ -51,9 +51,9 @@ class IACOOptions:
     local_search: bool = False
 
     def __post_init__(self) -> None:
-        as_int("n_ants", self.n_ants)
-        check_bool("local_search", self.local_search)
-        as_int("stagnation_reset", self.stagnation_reset)
+        require_int("n_ants", self.n_ants, 1)
+        require_bool("local_search", self.local_search)
+        require_int("stagnation_reset", self.stagnation_reset, 1)
         require_positive("alpha", self.alpha)
         require_nonnegative("beta", self.beta)
         require_in_range("q0", self.q0, 0.0, 1.0, high_open=True)

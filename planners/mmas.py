@@ -21,10 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.options import require_in_range, require_nonnegative, require_positive
+from dmeda_ctrl.options import require_bool, require_in_range, require_int, require_nonnegative, require_positive
 
 from .antwalk import Colony
-from .base import Planner, PlanningProblem, RawPlan, Termination, as_int, check_bool, check_heuristic
+from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic
 from .grid import octile_distance
 
 __all__ = ["MMASOptions", "MMASPlanner", "mmas_episode", "new_colony"]
@@ -75,9 +75,9 @@ class MMASOptions:
     local_search: bool = False
 
     def __post_init__(self) -> None:
-        as_int("n_ants", self.n_ants)
-        as_int("reinit_after", self.reinit_after)
-        check_bool("local_search", self.local_search)
+        require_int("n_ants", self.n_ants, 1)
+        require_int("reinit_after", self.reinit_after, 1)
+        require_bool("local_search", self.local_search)
         require_positive("alpha", self.alpha)
         require_nonnegative("beta", self.beta)
         require_in_range("rho", self.rho, 0.0, 1.0, low_open=True, high_open=True)

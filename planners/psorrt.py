@@ -24,9 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from dmeda_ctrl.options import require_in_range, require_nonnegative, require_positive
+from dmeda_ctrl.options import require_bool, require_in_range, require_int, require_nonnegative, require_positive
 
-from .base import Planner, PlanningProblem, RawPlan, Termination, as_int
+from .base import Planner, PlanningProblem, RawPlan, Termination
 from .postprocess import _coords, _segment, direction_lookup, path_length_indices, rasterize, remove_loops, shortcut
 
 __all__ = ["PSORRTOptions", "PSORRTPlanner", "rrt_tree"]
@@ -123,8 +123,8 @@ class PSORRTOptions:
     heuristic: str = "none"
 
     def __post_init__(self) -> None:
-        as_int("particles", self.particles)
-        as_int("max_samples", self.max_samples)
+        require_int("particles", self.particles, 1)
+        require_int("max_samples", self.max_samples, 1)
         lo, hi = (float(v) for v in self.goal_bias_range)
         require_in_range("goal_bias_range[0]", lo, 0.0, 1.0)
         require_in_range("goal_bias_range[1]", hi, lo, 1.0)

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from dmeda_ctrl.analysis.report import analysis_stage, eso_choice, write_report
+from dmeda_ctrl.analysis.report import eso_choice, write_report
+from dmeda_ctrl.demo.analysis import analysis_stage
 from dmeda_ctrl.config import ESOGains, default_config
 from dmeda_ctrl.errors import AnalysisError
 

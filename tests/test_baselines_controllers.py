@@ -20,7 +20,7 @@ from dmeda_ctrl.models.baselines import (
 )
 from dmeda_ctrl.models.closed_loop import closed_loop
 from dmeda_ctrl.models.simulate import simulate
-from dmeda_ctrl.models.tuning import TuningProblem, TuningScenario
+from dmeda_ctrl.bench.tuning import TuningProblem, TuningScenario
 from dmeda_ctrl.models.velocity import available_velocity_controllers, get_velocity_controller
 
 #: Steady position error bound (t >= 5 s) of every tuned baseline under the paper's constant
@@ -72,7 +72,7 @@ def test_tuned_beats_untuned_on_recomputed_short_cost(name):
 
 def test_pid_disturbance_estimate_matches_true_disturbance():
     """−K_i ξ converges to the plant's lumped disturbance x_t (independent path: plant model)."""
-    from dmeda_ctrl.analysis.bench.control import control_run
+    from dmeda_ctrl.bench.control import control_run
 
     r = control_run("fig10_square", "pso-ga-pid", seed=0, quick=True)
     assert not r["diverged"]

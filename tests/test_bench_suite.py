@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from dmeda_ctrl.analysis.bench.experiments import ALL, run_bench
-from dmeda_ctrl.analysis.bench.results import mean_std, wilcoxon_p
-from dmeda_ctrl.analysis.bench.runner import Executor, task_seeds
+from dmeda_ctrl.bench.experiments import ALL, run_bench
+from dmeda_ctrl.bench.results import mean_std, wilcoxon_p
+from dmeda_ctrl.bench.runner import Executor, task_seeds
 from dmeda_ctrl.errors import ConfigError
 
 FIGURES = ("fig7_convergence.png", "fig8_paths.png", "fig9_tracking.png", "fig10_disturbance.png",

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.planners.continuous import benchmark as bm
-from dmeda_ctrl.planners.continuous.paper_values import TABLE1, TABLE1_ALGORITHM_MAP
+from dmeda_ctrl.bench import continuous as bm
+from dmeda_ctrl.bench.paper_values import TABLE1, TABLE1_ALGORITHM_MAP
 
 
 def test_paper_table_is_consistent():

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.planners.continuous import (OPTIMIZERS, Problem, Termination, minimize, optimizer, problem,
+from dmeda_ctrl.optim import (OPTIMIZERS, Problem, Termination, minimize, optimizer, problem,
                                             termination)
-from dmeda_ctrl.planners.continuous.base import Run
+from dmeda_ctrl.optim.base import Run
 
 ALGOS = ["de-mmaco", "acor", "pso", "ga", "pso-ga", "scipy-de", "cma-es"]
 
@@ -119,7 +119,7 @@ def test_unknown_algorithm_and_option():
         optimizer("pso", particles=1)
     with pytest.raises(ConfigError, match="did you mean 'max_evaluations'"):
         termination(100, max_evaluation=3)
-    with pytest.raises(ConfigError, match="max_evaluations or max_iterations"):
+    with pytest.raises(ConfigError, match="max_evaluations, max_iterations or time_limit"):
         Termination()
 
 

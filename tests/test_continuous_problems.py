@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.planners.continuous.problems import PROBLEMS, custom_problem, problem
+from dmeda_ctrl.optim.problems import PROBLEMS, custom_problem, problem
 
 RNG = np.random.default_rng(0)
 

@@ -84,7 +84,7 @@ def test_validate_reports_problems_with_exit_1(cli, tmp_path):
 def test_demo_stage_quick(tmp_path):
     from dmeda_ctrl.config import default_config
     from dmeda_ctrl.demo import DemoContext
-    from dmeda_ctrl.fmu.stage import fmu_stage
+    from dmeda_ctrl.demo.fmu import fmu_stage
 
     ctx = DemoContext(out=tmp_path, config=default_config(), seed=0, rng=np.random.default_rng(0), quick=True)
     res = fmu_stage(ctx)

@@ -168,7 +168,7 @@ def test_registry_and_unknown_controller():
     assert available_velocity_controllers()[0] == "dme-da"
     ctrl = get_velocity_controller("dme-da")
     assert ctrl.param_names == ("kv", "komega") and ctrl.n_states == 0 and ctrl.uses_eso
-    with pytest.raises(ModelError, match=r"controller 'foo' is not available; available: dme-da"):
+    with pytest.raises(ModelError, match=r"unknown controller 'foo'; valid controllers: dme-da"):
         get_velocity_controller("foo")
 
 

@@ -218,7 +218,7 @@ def test_parameters_change_without_rebuild():
 
 def test_demo_track_stage_tracks_the_planned_reference(tmp_path):
     from dmeda_ctrl.demo import DemoContext
-    from dmeda_ctrl.models.demo_stage import track_stage
+    from dmeda_ctrl.demo.track import track_stage
     from dmeda_ctrl.models.reference import circle_reference, save_reference
 
     save_reference(circle_reference(), tmp_path / "reference.json", times=np.linspace(0.0, 4.0, 41))

@@ -40,7 +40,7 @@ def test_text_output(cli):
     (["sphere", "--dim", "0"], "--dim must be >= 1"),
     (["sphere", "--iterations", "0"], "--iterations must be >= 1"),
     (["sphere", "--ants", "-2"], "--ants must be >= 1"),
-    (["sphere", "--algorithm", "cmaes2"], "unknown algorithm"),
+    (["sphere", "--algorithm", "cmaes2"], "unknown optimizer"),
     (["sphere", "--dim", "x"], "invalid int value"),
 ])
 def test_bad_input_exit_2_one_line(cli, args, message):

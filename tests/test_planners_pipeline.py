@@ -153,7 +153,7 @@ def test_demo_stage_writes_plan_and_reference(tmp_path):
     from dmeda_ctrl.config import default_config
     from dmeda_ctrl.demo import DemoContext
     from dmeda_ctrl.models.reference import load_reference
-    from dmeda_ctrl.planners.demo_stage import plan_stage
+    from dmeda_ctrl.demo.plan import plan_stage
 
     ctx = DemoContext(out=tmp_path, config=default_config(), seed=0, rng=np.random.default_rng(0), quick=True)
     out = plan_stage(ctx)

@@ -75,7 +75,7 @@ def _bad_file(tmp_path, name, **changes):
     (["--eso-beta1", "160"], "--eso-beta1 and --eso-beta2 must be given together"),
     (["--eso-beta1", "1", "--eso-beta2", "2", "--eso-bandwidth", "3"], "either --eso-beta1"),
     (["--eso-bandwidth", "inf"], "--eso-bandwidth must be finite"),
-    (["--controller", "nope"], "controller 'nope' is not available; available: dme-da"),
+    (["--controller", "nope"], "unknown controller 'nope'; valid controllers: dme-da"),
     (["--reference", "triangle"], "unknown reference 'triangle'"),
     (["--noise", "0.1", "--method", "cvodes"], "--noise needs --method rk4"),
 ])

@@ -52,8 +52,8 @@ def _text(run) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run the selected experiments and write the report folder."""
-    from ..analysis.bench.experiments import run_bench
-    from ..analysis.bench.runner import Executor
+    from ..bench.experiments import run_bench
+    from ..bench.runner import Executor
     from ..cli import emit
     from ..errors import ConfigError
 

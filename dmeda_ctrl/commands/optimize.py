@@ -35,8 +35,8 @@ def run(args: argparse.Namespace) -> int:
     """Run one optimisation and report it."""
     from ..errors import ConfigError
     from ..cli import emit
-    from ..planners.continuous import Termination, optimizer, problem
-    from ..planners.continuous.benchmark import protocol_options
+    from ..optim import Termination, optimizer, problem
+    from ..bench.continuous import protocol_options
 
     for name in ("dim", "iterations", "ants"):
         value = getattr(args, name)

@@ -21,6 +21,7 @@ do not enter the length ratios.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 
 from ..errors import ConfigError
@@ -78,7 +79,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _planner(args: argparse.Namespace):
-    from dmeda_ctrl.planners.base import Termination, planner
+    from dmeda_ctrl.planners.base import planner
 
     options = dict(args.option)
     if args.heuristic is not None:
@@ -88,7 +89,7 @@ def _planner(args: argparse.Namespace):
     algo = planner(args.algorithm, options)
     if args.max_iterations is not None:
         t = algo.termination
-        algo.termination = Termination(args.max_iterations, t.stagnation, t.time_limit)
+        algo.termination = dataclasses.replace(t, max_iterations=args.max_iterations)
     return algo
 
 

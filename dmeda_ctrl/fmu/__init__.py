@@ -6,7 +6,6 @@ Public API (imported lazily, so ``import dmeda_ctrl.fmu`` stays cheap):
 - :func:`open_fmu`, :func:`inspect_fmu` (:mod:`.reader`)
 - :func:`simulate_with_fmpy`, :func:`input_table` (:mod:`.simulate`)
 - :func:`cosimulate` (:mod:`.master`), :func:`cosim_benchmark` (:mod:`.benchmark`)
-- :func:`fmu_stage` (:mod:`.stage`, the ``dmeda demo`` stage)
 """
 
 from __future__ import annotations
@@ -15,6 +14,6 @@ from dmeda_ctrl._lazy import lazy_exports
 
 _WHERE = {"export_plant_fmu": "export", "export_closed_loop_fmu": "export", "open_fmu": "reader",
           "inspect_fmu": "reader", "simulate_with_fmpy": "simulate", "input_table": "simulate",
-          "cosimulate": "master", "cosim_benchmark": "benchmark", "fmu_stage": "stage"}
+          "cosimulate": "master", "cosim_benchmark": "benchmark"}
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, _WHERE)

@@ -1,6 +1,6 @@
 """The planning stage of ``dmeda demo``: plan with DE-MMACO, write the figure, the plan and the reference.
 
-Register as ``"dmeda_ctrl.planners.demo_stage:plan_stage"``.  The stage draws a seeded
+Register as ``"dmeda_ctrl.demo.plan:plan_stage"``.  The stage draws a seeded
 20×20 map with 20 % obstacles (start (0, 0) and goal (19, 19) connected), plans with
 DE-MMACO (``field`` heuristic), compares with A*, and writes
 
@@ -16,6 +16,13 @@ from __future__ import annotations
 from typing import Any
 
 from dmeda_ctrl.io import atomic_write_text, dumps_json
+from dmeda_ctrl.planners.base import PlanningProblem, planner
+from dmeda_ctrl.planners.benchmark import random_connected_grid
+from dmeda_ctrl.planners.mapio import format_text_grid
+from dmeda_ctrl.planners.plot import plot_paths, save_figure
+from dmeda_ctrl.planners.trajectory import save_reference_json, trajectory_from_path
+
+from .context import DemoContext
 
 __all__ = ["plan_stage", "CELL_SIZE"]
 
@@ -23,14 +30,8 @@ __all__ = ["plan_stage", "CELL_SIZE"]
 CELL_SIZE = 0.5
 
 
-def plan_stage(ctx) -> dict[str, Any]:
+def plan_stage(ctx: DemoContext) -> dict[str, Any]:
     """Run the planning stage in ``ctx.out`` (see the module docstring); returns its summary."""
-    from .base import PlanningProblem, planner
-    from .benchmark import random_connected_grid
-    from .mapio import format_text_grid
-    from .plot import plot_paths, save_figure
-    from .trajectory import save_reference_json, trajectory_from_path
-
     size = 20
     grid, _ = random_connected_grid((size, size), 0.20, ctx.rng)
     problem = PlanningProblem(grid, (0, 0), (size - 1, size - 1))

@@ -8,8 +8,11 @@ from pathlib import Path
 from typing import Any, Callable
 
 from dmeda_ctrl.errors import ConfigError
+from dmeda_ctrl.io import atomic_directory
+from dmeda_ctrl.registry import Registry
 
 from . import exp_control, exp_planning
+from .report import write_report
 from .results import BenchContext, ExperimentResult, Table
 from .runner import Executor
 
@@ -69,18 +72,17 @@ def _finite(v) -> bool:
 
 
 #: name -> experiment function (order = the order of ``all``).
-EXPERIMENTS: dict[str, Callable[[BenchContext], ExperimentResult]] = {
-    "table1": exp_planning.table1,
-    "fig7": exp_planning.fig7,
-    "fig8": exp_planning.fig8,
-    "fig9": exp_control.fig9,
-    "fig10": exp_control.fig10,
-    "fig11": exp_control.fig11,
-    "table2": table2,
-    "speed": exp_planning.speed,
-    "planning": exp_planning.planning,
-    "fmu": exp_planning.fmu,
-}
+EXPERIMENTS: Registry[Callable[[BenchContext], ExperimentResult]] = Registry("experiment")
+EXPERIMENTS.register("table1", exp_planning.table1, help="Table 1: continuous optimisers")
+EXPERIMENTS.register("fig7", exp_planning.fig7, help="Fig. 7: convergence on Bent Cigar and Discus")
+EXPERIMENTS.register("fig8", exp_planning.fig8, help="Fig. 8: paths on one grid map")
+EXPERIMENTS.register("fig9", exp_control.fig9, help="Fig. 9: line and circle tracking")
+EXPERIMENTS.register("fig10", exp_control.fig10, help="Fig. 10: square-wave disturbance estimation")
+EXPERIMENTS.register("fig11", exp_control.fig11, help="Fig. 11: velocity tracking")
+EXPERIMENTS.register("table2", table2, help="Table 2: practical performance")
+EXPERIMENTS.register("speed", exp_planning.speed, help="simulation speed benchmark")
+EXPERIMENTS.register("planning", exp_planning.planning, help="planning benchmarks")
+EXPERIMENTS.register("fmu", exp_planning.fmu, help="FMU co-simulation benchmark")
 ALL = tuple(EXPERIMENTS)
 
 
@@ -118,15 +120,10 @@ def run_bench(experiments: Sequence[str], out: str | Path, quick: bool = False, 
     progress : callable, optional
         ``progress(name)`` called before each experiment.
     """
-    from dmeda_ctrl.io import atomic_directory
-
-    from .report import write_report
-
     names: list[str] = []
     for e in experiments:
         for n in (ALL if e == "all" else (e,)):
-            if n not in EXPERIMENTS:
-                raise ConfigError(f"unknown experiment {n!r}; choose from all, {', '.join(ALL)}")
+            n = EXPERIMENTS.canonical(n)
             if n not in names:
                 names.append(n)
     if runs is not None and (isinstance(runs, bool) or not isinstance(runs, int) or runs < 2):

@@ -13,7 +13,7 @@
 
 Example::
 
-    from dmeda_ctrl.analysis.bench import run_bench, executor
+    from dmeda_ctrl.bench import run_bench, executor
     with executor("process", workers=2) as ex:
         run = run_bench(["fig9", "fig10"], "out", quick=True, seed=0, executor=ex)
 """

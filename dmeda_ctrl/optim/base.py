@@ -1,6 +1,6 @@
 """Shared interface of the continuous optimisers (pymoo-style Problem / Algorithm / Termination).
 
-* :class:`~dmeda_ctrl.planners.continuous.problems.Problem` — what to minimise;
+* :class:`~dmeda_ctrl.optim.problems.Problem` — what to minimise;
 * :class:`Optimizer` — how (subclasses implement :meth:`Optimizer._run`);
 * :class:`Termination` — when to stop.
 
@@ -14,7 +14,6 @@ the same seed gives the same result.
 
 from __future__ import annotations
 
-import difflib
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -25,7 +24,9 @@ import numpy as np
 
 from dmeda_ctrl.errors import ConfigError, PlanningError
 from dmeda_ctrl.rng import make_rng as as_generator
-from dmeda_ctrl.options import from_mapping
+from dmeda_ctrl.options import from_mapping, replace, require_int
+from dmeda_ctrl.registry import Registry
+from dmeda_ctrl.termination import Termination, termination
 
 from .problems import Problem, custom_problem
 
@@ -46,65 +47,11 @@ __all__ = [
 ]
 
 
-def require_int(name: str, value: Any, minimum: int = 1) -> int:
-    """Return *value* as an int >= *minimum* or raise :class:`ConfigError`."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
 def reflect_into_bounds(X: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """Reflect the rows of *X* at the box faces (then clip what is still outside)."""
     X = np.where(X < lower, 2.0 * lower - X, X)
     X = np.where(X > upper, 2.0 * upper - X, X)
     return np.clip(X, lower, upper)
-
-
-# --------------------------------------------------------------------------- Termination
-@dataclass(frozen=True)
-class Termination:
-    """When a run stops (whichever comes first).
-
-    Parameters
-    ----------
-    max_evaluations : int or None
-        Objective-evaluation budget (the comparison currency between algorithms).
-    max_iterations : int or None
-        Iteration (generation) limit.
-    target : float or None
-        Stop once the best observed value is <= target.
-    stagnation : int or None
-        Stop after this many consecutive iterations without an improvement of the best
-        value by more than ``stagnation_tol`` (absolute).
-    stagnation_tol : float
-        Improvement threshold for *stagnation*.
-    """
-
-    max_evaluations: int | None = None
-    max_iterations: int | None = None
-    target: float | None = None
-    stagnation: int | None = None
-    stagnation_tol: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("max_evaluations", "max_iterations", "stagnation"):
-            value = getattr(self, name)
-            if value is None:
-                continue
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ConfigError(f"termination {name} must be an integer >= 1, got {value!r}")
-            object.__setattr__(self, name, int(value))
-        if self.max_evaluations is None and self.max_iterations is None:
-            raise ConfigError("termination needs max_evaluations or max_iterations")
-        if self.target is not None and not math.isfinite(float(self.target)):
-            raise ConfigError(f"termination target must be finite, got {self.target!r}")
-        if not (math.isfinite(float(self.stagnation_tol)) and self.stagnation_tol >= 0):
-            raise ConfigError(f"termination stagnation_tol must be >= 0, got {self.stagnation_tol!r}")
-
-
-def termination(max_evaluations: int | None = None, **kwargs: Any) -> Termination:
-    """Factory for :class:`Termination` (unknown keywords -> ConfigError with suggestion)."""
-    return from_mapping(Termination, kwargs, where="termination", max_evaluations=max_evaluations)
 
 
 # --------------------------------------------------------------------------- result
@@ -181,6 +128,7 @@ class Run:
         self._stagnant = 0
         self.stop_reason = ""
         self._tol = 1e-9 * (problem.upper - problem.lower)
+        self._start = time.perf_counter()
 
     @property
     def budget(self) -> float:
@@ -238,17 +186,11 @@ class Run:
 
     def done(self) -> bool:
         """True once a termination criterion holds (sets :attr:`stop_reason`)."""
-        t = self.termination
-        if t.max_evaluations is not None and self.evaluations >= t.max_evaluations:
-            self.stop_reason = "max_evaluations"
-        elif t.max_iterations is not None and self.iterations >= t.max_iterations:
-            self.stop_reason = "max_iterations"
-        elif t.target is not None and self.best_f <= t.target:
-            self.stop_reason = "target"
-        elif t.stagnation is not None and self._stagnant >= t.stagnation:
-            self.stop_reason = "stagnation"
-        else:
+        reason = self.termination.reason(self.iterations, self.evaluations, self._stagnant,
+                                         time.perf_counter() - self._start, self.best_f)
+        if reason is None:
             return False
+        self.stop_reason = reason
         return True
 
     def uniform(self, n: int) -> np.ndarray:
@@ -285,7 +227,6 @@ class Optimizer:
     def __init__(self, options: Any = None, **kwargs: Any) -> None:
         if options is not None and isinstance(options, self.Options):
             if kwargs:
-                from dmeda_ctrl.options import replace
                 options = replace(options, **kwargs)
             self.options = options
         else:
@@ -322,38 +263,51 @@ class Optimizer:
         raise NotImplementedError
 
 
-#: name -> Optimizer subclass (filled by :func:`register` in the algorithm modules).
-OPTIMIZERS: dict[str, type[Optimizer]] = {}
+#: name -> Optimizer subclass (filled by :func:`register` in the algorithm modules, which
+#: :func:`optimizer` imports on first use).
+OPTIMIZERS: Registry[type[Optimizer]] = Registry("optimizer")
 #: alternative names accepted by :func:`optimizer`.
 ALIASES: dict[str, str] = {"iaco": "acor", "aco-r": "acor", "demmaco": "de-mmaco", "psoga": "pso-ga",
                            "cma": "cma-es", "cmaes": "cma-es", "de": "scipy-de", "pso-rrt": "pso"}
 
 
 def register(cls: type[Optimizer]) -> type[Optimizer]:
-    """Class decorator adding *cls* to :data:`OPTIMIZERS` under ``cls.name``."""
-    OPTIMIZERS[cls.name] = cls
+    """Class decorator adding *cls* to :data:`OPTIMIZERS` under ``cls.name`` (with its aliases).
+
+    Parameters
+    ----------
+    cls : type
+        An :class:`Optimizer` subclass.
+
+    Returns
+    -------
+    type
+        *cls*.
+    """
+    aliases = [a for a, target in ALIASES.items() if target == cls.name]
+    OPTIMIZERS.register(cls.name, cls, aliases=aliases, replace=True,
+                        help=(cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else "")
     return cls
-
-
-def _load_all() -> None:
-    from . import acor, anchors, demmaco, ga, pso, psoga  # noqa: F401 - registration side effect
 
 
 def optimizer(name: str, options: Mapping[str, Any] | None = None, **kwargs: Any) -> Optimizer:
     """Build optimiser *name* with *options* (unknown names/options -> ConfigError).
 
-    Names: ``de-mmaco``, ``acor`` (alias ``iaco``), ``pso``, ``ga``, ``pso-ga``,
-    ``scipy-de``, ``cma-es``, ``random-search``.
+    Parameters
+    ----------
+    name : str
+        ``de-mmaco``, ``acor`` (alias ``iaco``), ``pso``, ``ga``, ``pso-ga``, ``scipy-de``,
+        ``cma-es``, ``random-search``.
+    options : mapping, optional
+        Algorithm options.
+    **kwargs
+        Option values as keywords.
+
+    Returns
+    -------
+    Optimizer
     """
-    _load_all()
-    key = str(name).strip().lower().replace("_", "-")
-    key = ALIASES.get(key, key)
-    if key not in OPTIMIZERS:
-        valid = sorted(set(OPTIMIZERS) | set(ALIASES))
-        close = difflib.get_close_matches(key, valid, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ConfigError(f"unknown algorithm {name!r}{hint} valid names: {', '.join(valid)}")
-    return OPTIMIZERS[key](options, **kwargs)
+    return OPTIMIZERS[name](options, **kwargs)
 
 
 def minimize(fn: Callable[..., Any], lower, upper, algorithm: str = "de-mmaco",
@@ -394,7 +348,7 @@ class RandomSearch(Optimizer):
         batch: int = 50
 
         def __post_init__(self) -> None:
-            require_int("batch", self.batch)
+            require_int("batch", self.batch, 1)
 
     name = "random-search"
 

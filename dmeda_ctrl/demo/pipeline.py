@@ -9,59 +9,20 @@ stage tracks the trajectory the planning stage wrote).
 
 from __future__ import annotations
 
-import importlib
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .config import Config, config_to_toml, default_config
-from .errors import ConfigError
-from .io import atomic_directory, atomic_write_text, dumps_json
+from dmeda_ctrl.config import Config, config_to_toml, default_config
+from dmeda_ctrl.io import atomic_directory, atomic_write_text, dumps_json
+from dmeda_ctrl.registry import Registry
 
-__all__ = ["DemoContext", "DemoResult", "STAGES", "HEADLINES", "run_demo", "config_stage", "headline"]
+from .context import DemoContext, DemoResult
 
-
-@dataclass
-class DemoContext:
-    """State handed from stage to stage.
-
-    Attributes
-    ----------
-    out : Path
-        Folder the stage writes into (a temporary folder until the demo succeeds).
-    config : Config
-        Configuration of the run.
-    seed : int
-        Seed of the run; ``rng`` is the one generator made from it.
-    quick : bool
-        Use small budgets (tests, CI).
-    results : dict
-        Summaries of the stages that ran so far, by stage name.
-    """
-
-    out: Path
-    config: Config
-    seed: int
-    rng: np.random.Generator
-    quick: bool = False
-    results: dict[str, dict[str, Any]] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class DemoResult:
-    """Outcome of :func:`run_demo`: where the files are and each stage's summary."""
-
-    out: Path
-    stages: dict[str, dict[str, Any]]
-    seconds: float
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form (for JSON)."""
-        return {"out": str(self.out), "seconds": self.seconds, "stages": self.stages}
+__all__ = ["STAGES", "HEADLINES", "run_demo", "config_stage", "headline"]
 
 
 def config_stage(ctx: DemoContext) -> dict[str, Any]:
@@ -70,14 +31,13 @@ def config_stage(ctx: DemoContext) -> dict[str, Any]:
     return {"files": [path.name]}
 
 
-#: Stage name -> ``"module:function"`` (or a callable), run in this order.
-STAGES: dict[str, str | Callable[[DemoContext], dict[str, Any]]] = {
-    "config": config_stage,
-    "plan": "dmeda_ctrl.planners.demo_stage:plan_stage",
-    "track": "dmeda_ctrl.models.demo_stage:track_stage",
-    "analysis": "dmeda_ctrl.analysis.report:analysis_stage",
-    "fmu": "dmeda_ctrl.fmu.stage:fmu_stage",
-}
+#: Stage name -> stage function (lazy ``"module:function"`` entries), run in this order.
+STAGES: Registry[Callable[[DemoContext], dict[str, Any]]] = Registry("demo stage")
+STAGES.register("config", config_stage, help="write the configuration of the run")
+STAGES.register("plan", "dmeda_ctrl.demo.plan:plan_stage", help="plan with DE-MMACO, compare with A*")
+STAGES.register("track", "dmeda_ctrl.demo.track:track_stage", help="track the planned reference")
+STAGES.register("analysis", "dmeda_ctrl.demo.analysis:analysis_stage", help="linear analysis report")
+STAGES.register("fmu", "dmeda_ctrl.demo.fmu:fmu_stage", help="export, validate and co-simulate FMUs")
 
 
 #: One-line summaries printed by ``dmeda demo`` (format strings over a stage's summary).
@@ -105,13 +65,6 @@ def headline(name: str, summary: dict[str, Any]) -> str:
         return ""
 
 
-def _resolve(spec: str | Callable[[DemoContext], dict[str, Any]]) -> Callable[[DemoContext], dict[str, Any]]:
-    if callable(spec):
-        return spec
-    module_name, func_name = spec.split(":")
-    return getattr(importlib.import_module(module_name), func_name)
-
-
 def run_demo(out: str | Path, seed: int = 0, quick: bool = False, config: Config | None = None,
              stages: Sequence[str] | None = None,
              progress: Callable[[str], None] | None = None) -> DemoResult:
@@ -132,11 +85,8 @@ def run_demo(out: str | Path, seed: int = 0, quick: bool = False, config: Config
     progress : callable, optional
         Called with each stage name before it runs.
     """
-    names = list(STAGES) if stages is None else list(stages)
-    unknown = [n for n in names if n not in STAGES]
-    if unknown:
-        raise ConfigError(f"unknown demo stage {unknown[0]!r}; valid stages: {', '.join(STAGES)}")
-    names = [n for n in STAGES if n in names]
+    chosen = STAGES.names() if stages is None else {STAGES.canonical(n) for n in stages}
+    names = [n for n in STAGES if n in chosen]
     config = config or default_config()
     start = time.perf_counter()
     with atomic_directory(out) as tmp:
@@ -145,7 +95,7 @@ def run_demo(out: str | Path, seed: int = 0, quick: bool = False, config: Config
         for name in names:
             if progress is not None:
                 progress(name)
-            ctx.results[name] = _resolve(STAGES[name])(ctx)
+            ctx.results[name] = STAGES[name](ctx)
         seconds = time.perf_counter() - start
         summary = {"seed": seed, "quick": quick, "seconds": seconds, "stages": ctx.results}
         atomic_write_text(tmp / "summary.json", dumps_json(summary, indent=2))

@@ -14,7 +14,7 @@ from .runner import Task, map_tasks, task_seeds
 
 __all__ = ["table1", "fig7", "fig8", "table2_planning", "speed", "planning", "fmu"]
 
-_P = "dmeda_ctrl.analysis.bench.planning"
+_P = "dmeda_ctrl.bench.planning"
 
 
 def _workers(ctx: BenchContext) -> int:
@@ -37,8 +37,8 @@ def _opt_protocol(ctx: BenchContext, runs: int | None) -> dict[str, Any]:
 
 
 def table1(ctx: BenchContext) -> ExperimentResult:
-    """Table 1 via :func:`dmeda_ctrl.planners.continuous.benchmark.table1` (+ scipy DE, CMA-ES)."""
-    data = _call(ctx, "dmeda_ctrl.planners.continuous.benchmark:table1", "table1", seed=ctx.seed,
+    """Table 1 via :func:`dmeda_ctrl.bench.continuous.table1` (+ scipy DE, CMA-ES)."""
+    data = _call(ctx, "dmeda_ctrl.bench.continuous:table1", "table1", seed=ctx.seed,
                  workers=_workers(ctx), **_opt_protocol(ctx, ctx.runs))
     inv = {v: k for k, v in data["paper_map"].items()}
     rows, raw = [], []
@@ -72,10 +72,10 @@ def table1(ctx: BenchContext) -> ExperimentResult:
 
 def fig7(ctx: BenchContext) -> ExperimentResult:
     """Fig. 7: convergence on Bent Cigar and Discus."""
-    from dmeda_ctrl.planners.continuous.benchmark import plot_convergence
+    from dmeda_ctrl.bench.continuous import plot_convergence
 
     runs = None if ctx.runs is None else min(int(ctx.runs), 5)
-    data = _call(ctx, "dmeda_ctrl.planners.continuous.benchmark:fig7_convergence", "fig7", seed=ctx.seed,
+    data = _call(ctx, "dmeda_ctrl.bench.continuous:fig7_convergence", "fig7", seed=ctx.seed,
                  workers=_workers(ctx), **_opt_protocol(ctx, runs))
     plot_convergence(data, ctx.out / "fig7_convergence.png")
     rows = []

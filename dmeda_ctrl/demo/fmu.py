@@ -1,6 +1,5 @@
 """``dmeda demo`` stage: export FMUs, validate them, simulate with FMPy, compare with native.
 
-Wire as ``"fmu": "dmeda_ctrl.fmu.stage:fmu_stage"``.
 """
 
 from __future__ import annotations
@@ -10,12 +9,20 @@ from typing import Any
 
 import numpy as np
 
+from dmeda_ctrl.fmu.compare import plant_solution, relative_difference
+from dmeda_ctrl.fmu.export import build_closed_loop, export_closed_loop_fmu, export_plant_fmu
+from dmeda_ctrl.fmu.master import cosimulate
+from dmeda_ctrl.fmu.reader import inspect_fmu
+from dmeda_ctrl.fmu.simulate import input_table, simulate_with_fmpy
 from dmeda_ctrl.io import atomic_write_text, dumps_json
+from dmeda_ctrl.models.simulate import simulate
+
+from .context import DemoContext
 
 __all__ = ["fmu_stage", "planned_reference"]
 
 
-def planned_reference(ctx) -> str:
+def planned_reference(ctx: DemoContext) -> str:
     """A reference JSON file written by an earlier stage, else ``"circle"``."""
     for summary in (ctx.results or {}).values():
         if not isinstance(summary, dict):
@@ -30,21 +37,13 @@ def planned_reference(ctx) -> str:
     return "circle"
 
 
-def fmu_stage(ctx) -> dict[str, Any]:
+def fmu_stage(ctx: DemoContext) -> dict[str, Any]:
     """Export the plant (FMI 3.0 ME) and the closed loop (FMI 2.0 CS) into ``fmu/``.
 
     Both FMUs are validated (``fmpy.validation.validate_fmu``), simulated with FMPy and
     compared with the native CasADi simulation; the co-simulation master also drives the
     plant FMU. Returns the files and the maximum differences.
     """
-    from dmeda_ctrl.models.simulate import simulate
-
-    from .compare import plant_solution, relative_difference
-    from .export import build_closed_loop, export_closed_loop_fmu, export_plant_fmu
-    from .master import cosimulate
-    from .reader import inspect_fmu
-    from .simulate import input_table, simulate_with_fmpy
-
     out = Path(ctx.out) / "fmu"
     out.mkdir(parents=True, exist_ok=True)
     reference = planned_reference(ctx)

@@ -1,7 +1,7 @@
 """Every number the paper reports in §4 (Table 1, Figs. 7–11, Table 2), for side-by-side reports.
 
-Source: ``seed/paper.txt`` §4.  Table 1 is re-exported from
-:mod:`dmeda_ctrl.planners.continuous.paper_values`.  Figure claims are quoted from the text
+Source: ``seed/paper.txt`` §4.  Table 1 ("Experimental results on two test functions": D = 30,
+500 iterations, 50 ants, 20 runs, MATLAB R2018b) is below.  Figure claims are quoted from the text
 (the figures themselves are not available as data).  Table 2 values are ``(mean, std)``;
 ``significant`` marks the paper's "*" (p < 0.05 against DME-DA).  Note that the paper
 prints identical ACO-NN and GA-SMC entries in most Table 2 rows, and that its planning rows
@@ -11,10 +11,26 @@ columns: the paper never says which planner each controller column used.
 
 from __future__ import annotations
 
-from dmeda_ctrl.planners.continuous.paper_values import TABLE1, TABLE1_ALGORITHM_MAP
 
 __all__ = ["TABLE1", "TABLE1_ALGORITHM_MAP", "FIG7", "FIG8", "FIG9", "FIG10", "FIG11", "TABLE2",
            "TABLE2_COLUMNS", "TABLE2_TEXT", "CONTROLLERS"]
+
+#: function -> paper algorithm -> statistic -> value
+TABLE1: dict[str, dict[str, dict[str, float]]] = {
+    "schwefel12": {
+        "DE-MMACO": {"best": 3.15e-54, "mean": 1.33e-49, "median": 7.87e-51, "worst": 8.21e-49},
+        "IACO": {"best": 3.95e-13, "mean": 7.75e00, "median": 7.92e-01, "worst": 6.32e01},
+        "PSO-RRT": {"best": 5.96e-03, "mean": 5.96e-03, "median": 5.96e-03, "worst": 5.96e-03},
+    },
+    "quartic": {
+        "DE-MMACO": {"best": 1.12e-01, "mean": 3.00e-01, "median": 3.19e-01, "worst": 5.41e-01},
+        "IACO": {"best": 1.64e-01, "mean": 5.61e-01, "median": 5.91e-01, "worst": 9.98e-01},
+        "PSO-RRT": {"best": 2.91e-01, "mean": 1.12e00, "median": 2.93e-01, "worst": 8.85e00},
+    },
+}
+
+#: paper algorithm -> toolbox optimiser that stands for it in the continuous benchmark
+TABLE1_ALGORITHM_MAP: dict[str, str] = {"DE-MMACO": "de-mmaco", "IACO": "acor", "PSO-RRT": "pso"}
 
 #: Controller columns of the paper's Table 2 (and Figs. 9–11), toolbox registry names.
 CONTROLLERS = ("dme-da", "pso-ga-pid", "aco-nn", "ga-smc")

@@ -63,7 +63,7 @@ class ACOROptions:
 
     def __post_init__(self) -> None:
         require_int("archive", self.archive, 2)
-        require_int("ants", self.ants)
+        require_int("ants", self.ants, 1)
         require_positive("q", self.q)
         require_positive("xi", self.xi)
 

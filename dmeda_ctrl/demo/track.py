@@ -1,6 +1,6 @@
 """The tracking stage of ``dmeda demo``: track the planned trajectory with DME-DA.
 
-Wired into :data:`dmeda_ctrl.demo.STAGES` as ``"dmeda_ctrl.models.demo_stage:track_stage"``.
+Wired into :data:`dmeda_ctrl.demo.STAGES` as ``"dmeda_ctrl.demo.track:track_stage"``.
 """
 
 from __future__ import annotations
@@ -9,13 +9,18 @@ from pathlib import Path
 from typing import Any
 
 from dmeda_ctrl.io import atomic_write_text, dumps_json
+from dmeda_ctrl.models.closed_loop import closed_loop
+from dmeda_ctrl.models.reference import circle_reference, load_reference
+from dmeda_ctrl.models.simulate import simulate
+
+from .context import DemoContext
 
 __all__ = ["track_stage"]
 
 _CIRCLE_SECONDS = (10.0, 40.0)  # quick, full
 
 
-def track_stage(ctx) -> dict[str, Any]:
+def track_stage(ctx: DemoContext) -> dict[str, Any]:
     """Track ``ctx.results["plan"]["reference"]`` (a reference JSON file relative to
     ``ctx.out``) if the planning stage wrote one, else the default circle.
 
@@ -28,10 +33,6 @@ def track_stage(ctx) -> dict[str, Any]:
         ``files``, ``reference``, ``duration`` and the tracking metrics
         (``position_error_max``, ``steady_position_error_max``, ...).
     """
-    from .closed_loop import closed_loop
-    from .reference import circle_reference, load_reference
-    from .simulate import simulate
-
     out = Path(ctx.out)
     ref_file = (ctx.results.get("plan") or {}).get("reference")
     if ref_file:

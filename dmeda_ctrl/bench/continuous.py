@@ -19,15 +19,19 @@ import os
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from dmeda_ctrl.errors import BenchmarkError
 
-from .base import Termination, optimizer, require_int
+from dmeda_ctrl.io import atomic_path, atomic_write_text, dumps_json
+from dmeda_ctrl.optim import optimizer, problem
+from dmeda_ctrl.options import require_int
+from dmeda_ctrl.termination import Termination
+
 from .paper_values import TABLE1, TABLE1_ALGORITHM_MAP
-from .problems import problem
 
 __all__ = [
     "TABLE1_ALGORITHMS",
@@ -105,7 +109,7 @@ def _settings(quick: bool, full: dict[str, int] | None = None, **given: Any) -> 
         if v is not None:
             out[k] = v
     for k in ("runs", "dim", "iterations", "ants"):
-        out[k] = require_int(k, out[k])
+        out[k] = require_int(k, out[k], 1)
     return out
 
 
@@ -135,7 +139,7 @@ def table1(runs: int | None = None, dim: int | None = None, iterations: int | No
     """
     s = _settings(quick, runs=runs, dim=dim, iterations=iterations, ants=ants)
     budget = s["iterations"] * s["ants"]
-    workers = require_int("workers", workers)
+    workers = require_int("workers", workers, 1)
     tasks = [(a, f, s["dim"], budget, s["ants"], run_seed(seed, fi, r))
              for fi, f in enumerate(functions) for a in algorithms for r in range(s["runs"])]
     for f in functions:  # validate names before spawning work
@@ -190,7 +194,7 @@ def fig7_convergence(functions: Sequence[str] = ("bent_cigar", "discus"), runs: 
     tasks = [(a, f, s["dim"], budget, s["ants"], run_seed(seed, 100 + fi, r))
              for fi, f in enumerate(functions) for a in algorithms for r in range(s["runs"])]
     t0 = time.perf_counter()
-    out = _map(tasks, require_int("workers", workers))
+    out = _map(tasks, require_int("workers", workers, 1))
     grid = np.arange(1, s["iterations"] + 1) * s["ants"]
     curves: dict[str, dict[str, Any]] = {}
     for f in functions:
@@ -214,7 +218,6 @@ def plot_convergence(data: dict[str, Any], path: str | os.PathLike) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from dmeda_ctrl.io import atomic_path
 
     funcs = list(data["curves"])
     fig, axes = plt.subplots(1, len(funcs), figsize=(5.5 * len(funcs), 4), squeeze=False)
@@ -263,9 +266,7 @@ def write_reports(out: str | os.PathLike, quick: bool = False, seed: int = 0, wo
     Returns ``{"files": [...], "table1_mean": {function: {algorithm: mean}}, "ranking_by_mean",
     "time_s"}`` (the shape of a ``dmeda bench`` / demo stage result).
     """
-    from pathlib import Path
 
-    from dmeda_ctrl.io import atomic_write_text, dumps_json
 
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)

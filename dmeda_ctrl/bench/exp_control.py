@@ -16,8 +16,8 @@ from .runner import Task, map_tasks, task_seeds
 
 __all__ = ["fig9", "fig10", "fig11", "table2_control", "CONTROL_ROWS"]
 
-_RUN = "dmeda_ctrl.analysis.bench.control:control_run"
-_REPEATS = "dmeda_ctrl.analysis.bench.control:control_repeats"
+_RUN = "dmeda_ctrl.bench.control:control_run"
+_REPEATS = "dmeda_ctrl.bench.control:control_repeats"
 _LABEL = {"dme-da": "DME-DA", "dme-da-paper-eso": "DME-DA (paper ESO β=160/110)", "pso-ga-pid": "PSO-GA-PID",
           "aco-nn": "ACO-NN", "ga-smc": "GA-SMC"}
 _PAPER_COL = {"dme-da": "dme-da", "dme-da-paper-eso": "dme-da", "pso-ga-pid": "pso-ga-pid",

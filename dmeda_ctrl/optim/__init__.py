@@ -2,12 +2,12 @@
 
 Problem / Optimizer / Termination are split as in pymoo::
 
-    from dmeda_ctrl.planners.continuous import problem, optimizer, Termination
+    from dmeda_ctrl.optim import problem, optimizer, Termination
     res = optimizer("de-mmaco").minimize(problem("schwefel12", 30), Termination(max_evaluations=25_000), seed=0)
 
 or, for a plain Python objective (e.g. controller-gain tuning)::
 
-    from dmeda_ctrl.planners.continuous import minimize
+    from dmeda_ctrl.optim import minimize
     res = minimize(cost, lower, upper, algorithm="pso-ga", max_evaluations=2000, seed=1)
 """
 

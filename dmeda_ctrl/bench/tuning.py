@@ -1,7 +1,8 @@
 """Offline, reproducible gain tuning of the baseline controllers (DESIGN.md §5).
 
-Run ``python -m dmeda_ctrl.models.tuning [--budget N] [--seed S] [--out FILE]`` to re-tune
-all three baselines and rewrite ``models/data/tuned_gains.json`` (atomically).
+Run ``python -m dmeda_ctrl.bench.tuning --out FILE [--budget N] [--seed S]`` to re-tune all
+three baselines and write the gains to FILE (atomically); the shipped gains are
+``models/data/tuned_gains.json`` of the source tree.
 
 Tuning cost (documented scenario, :class:`TuningScenario`)
     Two closed-loop runs on the plant with the paper's parameters and constant disturbance
@@ -20,7 +21,7 @@ Tuning cost (documented scenario, :class:`TuningScenario`)
 Search spaces (:data:`SEARCH_SPACES`) are boxes, log-scaled for positive gains; the
 optimisers work on the unit-free (log) coordinates.  Algorithms, as the paper names the
 baselines: PSO–GA hybrid for the PID, continuous ACO (ACO_R) for the RBF network, GA for
-the SMC (all from :mod:`dmeda_ctrl.planners.continuous`).  The compiled fixed-step
+the SMC (all from :mod:`dmeda_ctrl.optim`).  The compiled fixed-step
 simulator is built once per run and the gains are passed as closed-loop parameters, so no
 candidate recompiles anything.
 """
@@ -44,7 +45,16 @@ from dmeda_ctrl.errors import ConfigError, SimulationError
 from dmeda_ctrl.io import atomic_write_text, to_jsonable
 from dmeda_ctrl.options import require_nonnegative, require_positive
 
-from .baselines import BASELINE_NAMES, TUNED_GAINS_PATH, UNTUNED_GAINS, baseline_controller, high_frequency_gain
+from dmeda_ctrl.models.baselines import (
+    BASELINE_NAMES,
+    UNTUNED_GAINS,
+    baseline_controller,
+    high_frequency_gain,
+)
+from dmeda_ctrl.models.closed_loop import closed_loop
+from dmeda_ctrl.models.disturbance import DisturbanceSpec, step
+from dmeda_ctrl.models.simulate import fixed_step_simulator, simulate
+from dmeda_ctrl.optim import minimize
 
 __all__ = [
     "TuningScenario",
@@ -64,7 +74,7 @@ DIVERGED_COST = 1e6
 #: Base cost of gains violating the loop-gain budget (scaled by 1 + relative excess).
 CONSTRAINT_COST = 1e3
 
-#: Optimiser per baseline (names of :func:`dmeda_ctrl.planners.continuous.optimizer`).
+#: Optimiser per baseline (names of :func:`dmeda_ctrl.optim.optimizer`).
 TUNING_ALGORITHMS = {"pso-ga-pid": "pso-ga", "aco-nn": "acor", "ga-smc": "ga"}
 
 #: (parameter, lower, upper, log-scaled) per baseline.
@@ -149,9 +159,6 @@ class TuningProblem:
 
     def __init__(self, controller: str, scenario: TuningScenario | None = None,
                  config: Config | None = None) -> None:
-        from .closed_loop import closed_loop
-        from .disturbance import DisturbanceSpec, step
-        from .simulate import fixed_step_simulator
 
         if controller not in SEARCH_SPACES:
             raise ConfigError(f"unknown baseline {controller!r}; baselines: {', '.join(BASELINE_NAMES)}")
@@ -198,7 +205,6 @@ class TuningProblem:
     # -- cost --------------------------------------------------------------------
     def run_cost(self, gains: np.ndarray, run: int) -> float:
         """ITAE cost of scenario run *run* with *gains* (ordered as :attr:`param_names`)."""
-        from .simulate import simulate
 
         loop, sim, x0, idx = self._runs[run]
         p = np.array(loop.p0, dtype=float)
@@ -261,7 +267,6 @@ def tune(controller: str, budget: int = 300, seed: int = 0, scenario: TuningScen
     algorithm : str, optional
         Optimiser (default :data:`TUNING_ALGORITHMS`).
     """
-    from dmeda_ctrl.planners.continuous import minimize
 
     algorithm = algorithm or TUNING_ALGORITHMS[controller]
     start = time.perf_counter()
@@ -285,7 +290,7 @@ def tune(controller: str, budget: int = 300, seed: int = 0, scenario: TuningScen
         bounds={s[0]: [s[1], s[2], "log" if s[3] else "linear"] for s in SEARCH_SPACES[controller]})
 
 
-def tune_all(budget: int = 300, seed: int = 0, out: str | Path | None = TUNED_GAINS_PATH,
+def tune_all(budget: int = 300, seed: int = 0, out: str | Path | None = None,
              controllers: tuple[str, ...] = BASELINE_NAMES, progress=None) -> dict[str, Any]:
     """Tune every baseline (baseline i of BASELINE_NAMES uses seed ``seed + i``) and write the JSON file to *out* (None: don't)."""
     records = {}
@@ -295,18 +300,20 @@ def tune_all(budget: int = 300, seed: int = 0, out: str | Path | None = TUNED_GA
         if progress is not None:
             progress(rec)
     data = {"format": "dmeda-tuned-gains", "version": 1,
-            "generator": "python -m dmeda_ctrl.models.tuning", "controllers": records}
+            "generator": "python -m dmeda_ctrl.bench.tuning", "controllers": records}
     if out is not None:
         atomic_write_text(out, json.dumps(data, indent=2) + "\n")
     return data
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Command-line entry point (``python -m dmeda_ctrl.models.tuning``)."""
-    ap = argparse.ArgumentParser(prog="python -m dmeda_ctrl.models.tuning", description=__doc__.split("\n")[0])
+    """Command-line entry point (``python -m dmeda_ctrl.bench.tuning``)."""
+    ap = argparse.ArgumentParser(prog="python -m dmeda_ctrl.bench.tuning", description=__doc__.split("\n")[0])
     ap.add_argument("--budget", type=int, default=300, help="cost evaluations per controller (default 300)")
     ap.add_argument("--seed", type=int, default=0, help="master seed (controller i uses seed + i)")
-    ap.add_argument("--out", default=str(TUNED_GAINS_PATH), help="output JSON (default: the packaged file)")
+    ap.add_argument("--out", required=True,
+                    help="output JSON (to update the shipped gains, pass models/data/tuned_gains.json "
+                         "of a source checkout)")
     ap.add_argument("--controller", action="append", choices=BASELINE_NAMES,
                     help="tune only this baseline (repeatable)")
     args = ap.parse_args(argv)
