@@ -29,9 +29,10 @@ import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from .errors import ConfigError
+from .layout import Layout, layout
 from .options import (
     as_float_tuple,
     check_unknown,
@@ -53,6 +54,7 @@ __all__ = [
     "ESOGains",
     "Config",
     "RECOMMENDED_ESO_BANDWIDTH",
+    "ROBOT_PARAMETER_LAYOUT",
     "load_config",
     "config_from_dict",
     "config_to_dict",
@@ -115,15 +117,65 @@ class RobotParameters:
         return 0.5 * self.track_width
 
     def as_vector(self) -> list[float]:
-        """Parameter vector in the order of :data:`PARAMETER_NAMES` (plant ``p`` input)."""
+        """Parameter vector in the order of :data:`ROBOT_PARAMETER_LAYOUT` (plant ``p`` input).
+
+        Returns
+        -------
+        list of float
+        """
         return [self.mass, self.inertia, self.wheel_radius, self.track_width,
                 *self.friction, *self.disturbance, self.friction_smoothing]
 
+    def layout(self) -> Layout:
+        """The plant parameter layout with this instance's values as defaults.
+
+        Returns
+        -------
+        Layout
+        """
+        return ROBOT_PARAMETER_LAYOUT.with_defaults(self.as_vector())
+
+    @classmethod
+    def from_vector(cls, values: Any, com_offset: float = 0.0) -> RobotParameters:
+        """Inverse of :meth:`as_vector`.
+
+        Parameters
+        ----------
+        values : array_like
+            A vector in the order of :data:`ROBOT_PARAMETER_LAYOUT`.
+        com_offset : float
+            Centre-of-mass offset (not part of the vector).
+
+        Returns
+        -------
+        RobotParameters
+        """
+        d = ROBOT_PARAMETER_LAYOUT.as_dict(values)
+        return cls(mass=d["mass"], inertia=d["inertia"], wheel_radius=d["wheel_radius"],
+                   track_width=d["track_width"],
+                   friction=(d["friction_x"], d["friction_y"], d["friction_theta"]),
+                   disturbance=(d["disturbance_x"], d["disturbance_y"], d["disturbance_theta"]),
+                   friction_smoothing=d["friction_smoothing"], com_offset=com_offset)
+
     #: Names of the entries of :meth:`as_vector` (also the plant FMU parameter names).
-    PARAMETER_NAMES = ("mass", "inertia", "wheel_radius", "track_width",
-                       "friction_x", "friction_y", "friction_theta",
-                       "disturbance_x", "disturbance_y", "disturbance_theta",
-                       "friction_smoothing")
+    PARAMETER_NAMES: ClassVar[tuple[str, ...]]
+
+
+#: The plant parameter vector ``p``: names, units, descriptions, paper defaults.
+ROBOT_PARAMETER_LAYOUT = layout("p", [
+    ("mass", "kg", "robot mass m", 20.0),
+    ("inertia", "kg.m2", "yaw inertia I", 0.8),
+    ("wheel_radius", "m", "wheel radius r", 0.04),
+    ("track_width", "m", "distance b between the wheels", 0.25),
+    ("friction_x", "N", "Coulomb friction level along x", 2.1),
+    ("friction_y", "N", "Coulomb friction level along y", 1.4),
+    ("friction_theta", "N.m", "Coulomb friction level in yaw", 2.0),
+    ("disturbance_x", "N", "constant external disturbance along x", 5.0),
+    ("disturbance_y", "N", "constant external disturbance along y", 3.3),
+    ("disturbance_theta", "N.m", "constant external disturbance torque", 4.5),
+    ("friction_smoothing", "m/s", "velocity scale v_s of the tanh friction law", 0.01),
+])
+RobotParameters.PARAMETER_NAMES = ROBOT_PARAMETER_LAYOUT.names
 
 
 @dataclass(frozen=True)

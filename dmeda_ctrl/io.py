@@ -12,12 +12,108 @@ import json
 import math
 import os
 import shutil
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .errors import ConfigError
+
+#: Largest input file (map, reference, config, JSON) read whole, in bytes; raise it with the
+#: environment variable ``DMEDA_MAX_INPUT_BYTES``.
+DEFAULT_MAX_INPUT_BYTES = 256 * 2**20
+
+
+def max_input_bytes() -> int:
+    """The input-file size limit: ``$DMEDA_MAX_INPUT_BYTES`` or :data:`DEFAULT_MAX_INPUT_BYTES`.
+
+    Returns
+    -------
+    int
+    """
+    env = os.environ.get("DMEDA_MAX_INPUT_BYTES")
+    if env is None:
+        return DEFAULT_MAX_INPUT_BYTES
+    try:
+        value = int(env)
+    except ValueError:
+        raise ConfigError(f"DMEDA_MAX_INPUT_BYTES must be an integer number of bytes, got {env!r}") from None
+    if value < 1:
+        raise ConfigError(f"DMEDA_MAX_INPUT_BYTES must be >= 1, got {env!r}")
+    return value
+
+
+def read_bytes_file(path: str | os.PathLike[str], what: str = "file",
+                    error: type[Exception] = ConfigError, limit: int | None = None) -> bytes:
+    """Read a whole input file, refusing non-regular files and files over the size limit.
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    what : str
+        What the file is (``"map file"``...), for messages.
+    error : type of Exception
+        Raised for a missing, special, unreadable or too large file.
+    limit : int, optional
+        Size limit in bytes (default :func:`max_input_bytes`).
+
+    Returns
+    -------
+    bytes
+    """
+    limit = max_input_bytes() if limit is None else int(limit)
+    name = os.fspath(path)
+    try:
+        info = os.stat(name)
+    except FileNotFoundError:
+        raise error(f"{what} {name!r} does not exist") from None
+    except OSError as exc:
+        raise error(f"cannot read {what} {name!r}: {exc.strerror}") from exc
+    if not stat.S_ISREG(info.st_mode):
+        kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
+        raise error(f"{what} {name!r} is {kind}")
+    hint = "set DMEDA_MAX_INPUT_BYTES to raise the limit"
+    if info.st_size > limit:
+        raise error(f"{what} {name!r} has {info.st_size} bytes, more than the limit of {limit} ({hint})")
+    try:
+        with open(name, "rb") as fh:
+            data = fh.read(limit + 1)
+    except OSError as exc:
+        raise error(f"cannot read {what} {name!r}: {exc.strerror}") from exc
+    if len(data) > limit:
+        raise error(f"{what} {name!r} has more than the limit of {limit} bytes ({hint})")
+    return data
+
+
+def read_text_file(path: str | os.PathLike[str], what: str = "file",
+                   error: type[Exception] = ConfigError, limit: int | None = None) -> str:
+    """:func:`read_bytes_file` decoded as UTF-8 (an undecodable file raises *error*).
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    what : str
+        What the file is, for messages.
+    error : type of Exception
+        Raised on failure.
+    limit : int, optional
+        Size limit in bytes.
+
+    Returns
+    -------
+    str
+    """
+    data = read_bytes_file(path, what, error, limit)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise error(f"{what} {os.fspath(path)!r} is not UTF-8 text") from None
+
 
 def _umask() -> int:
     mask = os.umask(0)
@@ -26,6 +122,10 @@ def _umask() -> int:
 
 
 __all__ = [
+    "DEFAULT_MAX_INPUT_BYTES",
+    "max_input_bytes",
+    "read_bytes_file",
+    "read_text_file",
     "atomic_write_text",
     "atomic_write_bytes",
     "atomic_path",

@@ -12,6 +12,9 @@ velocity     pluggable velocity-controller interface and registry
 dynamic      DME-DA dynamic controller with ESO compensation
 closed_loop  plant + ESO + controllers assembled into named CasADi Functions
 simulate     compiled fixed-step RK4 and CVODES simulation, SimulationResult
+results      SimulationResult and its assembly (outputs, metrics, columns)
+integrators  the one RK4 step (symbolic and numeric)
+evaluate     zero-copy CasADi evaluation on NumPy buffers
 compiled     C code generation + cached compilation of CasADi Functions
 metrics      tracking metrics;  plots: tracking figures
 benchmark    speed benchmark of the closed-loop simulation
@@ -53,8 +56,10 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "dynamic": ("DME_DA_PARAM_NAMES", "dme_da_controller", "dme_da_torque"),
     "closed_loop": ("ClosedLoopOptions", "ClosedLoop", "KINEMATIC_PARAM_NAMES",
                     "ESO_PARAM_NAMES", "OUTPUT_NAMES", "pade_delay"),
-    "simulate": ("SimulationResult", "rk4_step", "FixedStepSimulator",
-                 "fixed_step_simulator", "output_function"),
+    "simulate": ("FixedStepSimulator", "fixed_step_simulator"),
+    "results": ("SimulationResult", "assemble_result", "output_function", "evaluate_outputs"),
+    "integrators": ("END_FRACTION", "rk4_expr", "rk4_step", "rk4_numeric"),
+    "evaluate": ("call_into", "BufferedFunction"),
     "compiled": ("CompiledFunction", "compile_function", "cache_dir", "DEFAULT_FLAGS"),
     "benchmark": ("speed_benchmark", "numpy_closed_loop_rhs", "PaperLoopConstants"),
 }

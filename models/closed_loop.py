@@ -33,6 +33,7 @@ fixed-step simulator can instead apply the exact delay with a shift register on
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -41,13 +42,15 @@ import numpy as np
 
 from dmeda_ctrl.config import Config, default_config
 from dmeda_ctrl.errors import ModelError
+from dmeda_ctrl.layout import Layout, layout
 from dmeda_ctrl.options import require_finite, require_nonnegative, require_positive
+from dmeda_ctrl.reference_table import REFERENCE_LAYOUT
 
 from .disturbance import DisturbanceProfile, DisturbanceSpec, disturbance_from_spec
 from .dynamic import dme_da_controller
-from .eso import ESO_STATE_NAMES, eso_rhs
+from .eso import ESO_STATES, eso_rhs
 from .kinematic import kinematic_law, kinematic_rate, tracking_errors
-from .plant import PARAMETER_NAMES, STATE_NAMES, control_acceleration, plant_model
+from .plant import PLANT_STATES, PlantModel, control_acceleration, plant_model
 from .reference import Reference, circle_reference, reference_from_spec
 from .velocity import VelocityControllerModel, get_velocity_controller
 
@@ -57,17 +60,51 @@ __all__ = [
     "closed_loop",
     "KINEMATIC_PARAM_NAMES",
     "ESO_PARAM_NAMES",
+    "KINEMATIC_PARAMETERS",
+    "ESO_PARAMETERS",
+    "CLOSED_LOOP_OUTPUTS",
     "OUTPUT_NAMES",
     "DELAYED_SIGNALS",
     "pade_delay",
 ]
 
-KINEMATIC_PARAM_NAMES = ("kx", "ky", "ktheta")
-ESO_PARAM_NAMES = ("eso_beta1", "eso_beta2")
+#: Gains of the kinematic law (closed-loop parameters).
+KINEMATIC_PARAMETERS = layout("kinematic", [
+    ("kx", "1/s", "kinematic gain k_x"),
+    ("ky", "1/m2", "kinematic gain k_y"),
+    ("ktheta", "1/m", "kinematic gain k_theta"),
+])
+#: Gains of the ESO (both channels; closed-loop parameters).
+ESO_PARAMETERS = layout("eso", [
+    ("eso_beta1", "1/s", "ESO gain beta1"),
+    ("eso_beta2", "1/s2", "ESO gain beta2"),
+])
+KINEMATIC_PARAM_NAMES = KINEMATIC_PARAMETERS.names
+ESO_PARAM_NAMES = ESO_PARAMETERS.names
 #: Channels of the signal an actuation delay acts on (ClosedLoopOptions.delay_signal).
 DELAYED_SIGNALS = {"torque": ("tau_r", "tau_l"), "command": ("vc_v", "vc_omega", "dvc_v", "dvc_omega")}
+#: The signals of :attr:`ClosedLoop.outputs`: one group per output of the Function.
+CLOSED_LOOP_OUTPUTS = Layout.concat(
+    "y",
+    ref=REFERENCE_LAYOUT,
+    vc=layout("vc", [("v_c", "m/s", "kinematic velocity command"),
+                     ("omega_c", "rad/s", "kinematic yaw-rate command")]),
+    dvc=layout("dvc", [("dv_c", "m/s2", "rate of the velocity command"),
+                       ("domega_c", "rad/s2", "rate of the yaw-rate command")]),
+    tau=layout("tau", [("tau_r_cmd", "N.m", "commanded right wheel torque"),
+                       ("tau_l_cmd", "N.m", "commanded left wheel torque")]),
+    tau_applied=layout("tau_applied", [("tau_r", "N.m", "applied right wheel torque"),
+                                       ("tau_l", "N.m", "applied left wheel torque")]),
+    z2=layout("z2", [("z2_v_est", "m/s2", "ESO estimate of the lumped disturbance on v"),
+                     ("z2_omega_est", "rad/s2", "ESO estimate of the lumped disturbance on omega")]),
+    xt=layout("xt", [("xt_v", "m/s2", "true lumped disturbance on v"),
+                     ("xt_omega", "rad/s2", "true lumped disturbance on omega")]),
+    e=layout("e", [("e_x", "m", "longitudinal tracking error in the robot frame"),
+                   ("e_y", "m", "lateral tracking error in the robot frame"),
+                   ("e_theta", "rad", "heading error")]),
+)
 #: Outputs of :attr:`ClosedLoop.outputs` (in order).
-OUTPUT_NAMES = ("ref", "vc", "dvc", "tau", "tau_applied", "z2", "xt", "e")
+OUTPUT_NAMES = tuple(CLOSED_LOOP_OUTPUTS.groups)
 
 
 @dataclass(frozen=True)
@@ -182,9 +219,11 @@ class ClosedLoop:
         tau_applied[2], z2[2], xt[2], e[3])`` — reference, kinematic command and its
         derivative, commanded (saturated) torque, applied torque, ESO disturbance
         estimate, true lumped disturbance ``plant.disturbance``, frame errors (e_x, e_y, e_θ).
-    state_names, parameter_names : tuple of str
-    n_core : int
-        Number of states without the delay states (plant + ESO + controller).
+    states : Layout
+        State layout, groups ``plant``, ``eso``, ``controller``, ``delay``.
+    parameters : Layout
+        Parameter layout (defaults = :attr:`p0`), groups ``plant``, ``kinematic``, ``eso``,
+        ``controller``.
     reference : Reference
     disturbance : DisturbanceSpec
     controller : VelocityControllerModel
@@ -197,10 +236,8 @@ class ClosedLoop:
     core: ca.Function
     core_outputs: ca.Function
     outputs: ca.Function
-    state_names: tuple[str, ...]
-    parameter_names: tuple[str, ...]
-    n_core: int
-    p0: np.ndarray = field(repr=False)
+    states: Layout
+    parameters: Layout = field(repr=False)
     reference: Reference = field(repr=False)
     disturbance: DisturbanceSpec = field(repr=False)
     controller: VelocityControllerModel = field(repr=False)
@@ -208,9 +245,34 @@ class ClosedLoop:
     config: Config = field(default_factory=default_config, repr=False)
 
     @property
+    def state_names(self) -> tuple[str, ...]:
+        """Names of the states of ``f`` (:attr:`states`)."""
+        return self.states.names
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """Names of the parameters (:attr:`parameters`)."""
+        return self.parameters.names
+
+    @property
+    def p0(self) -> np.ndarray:
+        """Default parameter vector."""
+        return self.parameters.defaults
+
+    @property
+    def n_core(self) -> int:
+        """Number of states without the delay states (plant + ESO + controller)."""
+        return self.states.groups["delay"][0]
+
+    @property
     def n_states(self) -> int:
         """Number of states of ``f``."""
-        return len(self.state_names)
+        return self.states.size
+
+    @property
+    def output_layout(self) -> Layout:
+        """The signals of :attr:`outputs` (:data:`CLOSED_LOOP_OUTPUTS`)."""
+        return CLOSED_LOOP_OUTPUTS
 
     @property
     def t0(self) -> float:
@@ -219,19 +281,23 @@ class ClosedLoop:
 
     def state_index(self, name: str) -> int:
         """Index of state *name* (raises ModelError naming the valid ones)."""
-        if name not in self.state_names:
-            raise ModelError(f"unknown state {name!r}; states: {', '.join(self.state_names)}")
-        return self.state_names.index(name)
+        return self.states.index(name)
 
-    def parameters(self, **values: float) -> np.ndarray:
-        """A copy of :attr:`p0` with named entries replaced (``kv=80, eso_beta1=40``)."""
-        p = np.array(self.p0, dtype=float)
-        for name, value in values.items():
-            if name not in self.parameter_names:
-                raise ModelError(f"unknown closed-loop parameter {name!r}; "
-                                 f"parameters: {', '.join(self.parameter_names)}")
-            p[self.parameter_names.index(name)] = require_finite(name, value)
-        return p
+    def parameter_vector(self, values: Mapping[str, float] | None = None, **named: float) -> np.ndarray:
+        """A copy of :attr:`p0` with named entries replaced (``kv=80, eso_beta1=40``).
+
+        Parameters
+        ----------
+        values : mapping, optional
+            ``name -> value``.
+        **named : float
+            More ``name=value`` pairs.
+
+        Returns
+        -------
+        ndarray
+        """
+        return self.parameters.vector(values, **named)
 
     def x0(self, initial_offset: float = 0.0, heading_offset: float = 0.0,
            at_rest: bool = False) -> np.ndarray:
@@ -308,6 +374,29 @@ def _as_reference(reference: Any) -> Reference:
                      f"got {type(reference).__name__}")
 
 
+def _layouts(config: Config, dist: DisturbanceSpec, ctrl: VelocityControllerModel,
+             options: ClosedLoopOptions, plant: PlantModel) -> tuple[Layout, Layout]:
+    """State and parameter layouts of the closed loop (defaults of the parameters = p0)."""
+    channels = DELAYED_SIGNALS[options.delay_signal]
+    order = options.pade_order if options.delay > 0 else 0
+    delay = layout("delay", [f"delay_{ch}_{k + 1}" for ch in channels for k in range(order)])
+    try:
+        states = Layout.concat("x", plant=plant.states, eso=ESO_STATES,
+                               controller=layout("controller", ctrl.state_names),
+                               delay=delay).titled("closed-loop state")
+        parameters = Layout.concat(
+            "p", plant=plant.parameters.with_defaults(dist.parameter_vector(config.robot)),
+            kinematic=KINEMATIC_PARAMETERS.with_defaults(
+                [config.kinematic.kx, config.kinematic.ky, config.kinematic.ktheta]),
+            eso=ESO_PARAMETERS.with_defaults([config.eso.beta1, config.eso.beta2]),
+            controller=layout("controller", ctrl.param_names).with_defaults(
+                np.asarray(ctrl.p0, dtype=float))).titled("closed-loop parameter")
+    except ModelError as exc:
+        raise ModelError(f"controller {ctrl.name!r}: its state or parameter names clash with the "
+                         f"closed loop's ({exc})") from exc
+    return states, parameters
+
+
 def _kinematic_functions() -> tuple[ca.Function, ca.Function]:
     q, ref, vel, k = ca.SX.sym("q", 3), ca.SX.sym("ref", 7), ca.SX.sym("V", 2), ca.SX.sym("k", 3)
     law = ca.Function("kinematic_p", [q, ref, k], [kinematic_law(q, ref, k[0], k[1], k[2])])
@@ -353,34 +442,30 @@ def closed_loop(config: Config | None = None, reference: Reference | str | None 
         raise ModelError(f"options must be ClosedLoopOptions, got {type(options).__name__}")
 
     plant = plant_model(config.robot)
-    n_core = len(STATE_NAMES) + len(ESO_STATE_NAMES) + ctrl.n_states
+    states, parameters = _layouts(config, dist, ctrl, options, plant)
+    core_states = Layout.concat("x_core", **{g: states.group(g) for g in ("plant", "eso", "controller")})
+    n_core = core_states.size
     width = len(DELAYED_SIGNALS[options.delay_signal])
-    n_delay = width * options.pade_order if options.delay > 0 else 0
-    names_p = tuple(PARAMETER_NAMES) + KINEMATIC_PARAM_NAMES + ESO_PARAM_NAMES + ctrl.param_names
-    if len(set(names_p)) != len(names_p):
-        raise ModelError(f"controller {ctrl.name!r} parameter names clash with the closed loop's")
-    delay_names = tuple(f"delay_{ch}_{k + 1}" for ch in DELAYED_SIGNALS[options.delay_signal]
-                        for k in range(n_delay // width))
-    names_x = tuple(STATE_NAMES) + ESO_STATE_NAMES + ctrl.state_names + delay_names
-    if len(set(names_x)) != len(names_x):
-        raise ModelError(f"controller {ctrl.name!r} state names clash with the closed loop's")
+    n_delay = states.size - n_core
 
-    x = ca.SX.sym("x", n_core + n_delay)
+    x = states.sym()
     t = ca.SX.sym("t")
-    p = ca.SX.sym("p", len(names_p))
+    p = parameters.sym()
     noise = ca.SX.sym("noise", 2)
     law, rate = _kinematic_functions()
     ref = reference.function(t)
     w = dist.profile.function(t)
     p_nominal = ca.DM(config.robot.as_vector())
     alpha = 1.0 if config.eso.is_linear else config.eso.alpha
-    pp, kin, beta, kc = p[0:11], p[11:14], p[14:16], p[16:]
+    pp, kin, kc = (parameters.part(p, g) for g in ("plant", "kinematic", "controller"))
+    beta = ESO_PARAMETERS.split(parameters.part(p, "eso"))
     lim = options.torque_limit
     on_command = options.delay_signal == "command"
 
     def signals(xk, delayed_in=None):
         """Every closed-loop signal for core states *xk* and the delayed signal's output."""
-        q, vel, z, xc = xk[0:3], xk[3:5], xk[5:9], xk[9:n_core]
+        xp, z, xc = (core_states.part(xk, g) for g in ("plant", "eso", "controller"))
+        q, vel = PLANT_STATES.part(xp, "pose"), PLANT_STATES.part(xp, "velocity")
         y = vel * (1 + noise)
         vc = law(q, ref, kin)
         dvc = rate(q, y, ref, kin)
@@ -391,10 +476,10 @@ def closed_loop(config: Config | None = None, reference: Reference | str | None 
         tau = tau_raw if lim is None else ca.fmin(ca.fmax(tau_raw, -lim), lim)
         tau_applied = delayed_in if (delayed_in is not None and not on_command) else tau
         tau_eso = tau if options.eso_input == "commanded" else tau_applied
-        zdot = eso_rhs(z, y, control_acceleration(tau_eso, p_nominal), beta[0], beta[1], alpha,
-                       config.eso.delta)
-        xdot = ca.vertcat(plant.f(xk[0:5], tau_applied, pp, w), zdot, xc_dot)
-        out = [ref, vc, dvc, tau, tau_applied, z[2:4], plant.disturbance(xk[0:5], pp, w),
+        zdot = eso_rhs(z, y, control_acceleration(tau_eso, p_nominal), beta["eso_beta1"],
+                       beta["eso_beta2"], alpha, config.eso.delta)
+        xdot = ca.vertcat(plant.f(xp, tau_applied, pp, w), zdot, xc_dot)
+        out = [ref, vc, dvc, tau, tau_applied, ESO_STATES.part(z, "z2"), plant.disturbance(xp, pp, w),
                tracking_errors(q, ref)]
         return xdot, ca.vertcat(vc, dvc) if on_command else tau, out
 
@@ -421,10 +506,7 @@ def closed_loop(config: Config | None = None, reference: Reference | str | None 
     core_outputs = ca.Function("closed_loop_core_outputs", [x_core, t, p, noise, d_sym], core_outs,
                                core_names, list(OUTPUT_NAMES))
 
-    p0 = np.concatenate([dist.parameter_vector(config.robot),
-                         [config.kinematic.kx, config.kinematic.ky, config.kinematic.ktheta],
-                         [config.eso.beta1, config.eso.beta2], np.asarray(ctrl.p0, dtype=float)])
     return ClosedLoop(f=f, f_noisy=f_noisy, core=core, core_outputs=core_outputs, outputs=outputs,
-                      state_names=names_x, parameter_names=names_p, n_core=n_core, p0=p0,
+                      states=states, parameters=parameters,
                       reference=reference, disturbance=dist, controller=ctrl, options=options,
                       config=config)

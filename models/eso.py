@@ -22,9 +22,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from dmeda_ctrl.layout import Layout, layout
 from dmeda_ctrl.config import ESOGains
 
 __all__ = [
+    "ESO_STATES",
     "ESO_STATE_NAMES",
     "ESOModel",
     "eso_model",
@@ -33,8 +35,16 @@ __all__ = [
     "eso_error_poles",
 ]
 
+#: The 4 observer states (estimates of the velocities and of the lumped disturbances).
+ESO_STATES = Layout.concat("z", z1=layout("z1", [
+    ("z1_v", "m/s", "ESO estimate of v"),
+    ("z1_omega", "rad/s", "ESO estimate of omega"),
+]), z2=layout("z2", [
+    ("z2_v", "m/s2", "ESO estimate of the lumped disturbance on v"),
+    ("z2_omega", "rad/s2", "ESO estimate of the lumped disturbance on omega"),
+]))
 #: Names of the 4 observer states.
-ESO_STATE_NAMES = ("z1_v", "z1_omega", "z2_v", "z2_omega")
+ESO_STATE_NAMES = ESO_STATES.names
 
 
 def fal(e, alpha: float, delta: float):

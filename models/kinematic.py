@@ -46,10 +46,24 @@ __all__ = [
 
 
 def wrap_angle(a):
-    """Wrap an angle (CasADi expression or float/array) to (−π, π] via ``atan2(sin, cos)``."""
+    """Wrap angles onto (−π, π].
+
+    Parameters
+    ----------
+    a : casadi expression, float or array_like
+        Angles [rad].
+
+    Returns
+    -------
+    casadi expression or ndarray
+        CasADi input: ``atan2(sin a, cos a)`` (smooth, for symbolic models); numeric input:
+        ``mod(a + π, 2π) − π`` with −π mapped to π (exact on the interval's ends).
+    """
     if isinstance(a, (ca.SX, ca.MX, ca.DM)):
         return ca.atan2(ca.sin(a), ca.cos(a))
-    return np.arctan2(np.sin(a), np.cos(a))
+    arr = np.asarray(a, dtype=float)
+    wrapped = np.mod(arr + np.pi, 2.0 * np.pi) - np.pi
+    return np.where(wrapped == -np.pi, np.pi, wrapped)
 
 
 def tracking_errors(q, ref):

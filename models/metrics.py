@@ -38,6 +38,8 @@ import numpy as np
 
 from dmeda_ctrl.errors import AnalysisError
 
+from .kinematic import wrap_angle
+
 __all__ = [
     "TrackingMetrics",
     "wrap_angle",
@@ -47,13 +49,6 @@ __all__ = [
     "overshoot_percent",
     "tracking_metrics",
 ]
-
-
-def wrap_angle(angle):
-    """Wrap angles onto (−π, π]."""
-    a = np.asarray(angle, dtype=float)
-    wrapped = np.mod(a + np.pi, 2.0 * np.pi) - np.pi
-    return np.where(wrapped == -np.pi, np.pi, wrapped)
 
 
 def _series(name: str, values, n: int | None = None) -> np.ndarray:

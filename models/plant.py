@@ -21,9 +21,14 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from dmeda_ctrl.config import RobotParameters
+from dmeda_ctrl.config import ROBOT_PARAMETER_LAYOUT, RobotParameters
+from dmeda_ctrl.layout import Layout, layout
 
 __all__ = [
+    "PLANT_STATES",
+    "PLANT_INPUTS",
+    "PLANT_PARAMETERS",
+    "PLANT_DISTURBANCES",
     "STATE_NAMES",
     "INPUT_NAMES",
     "PARAMETER_NAMES",
@@ -35,18 +40,42 @@ __all__ = [
     "control_acceleration",
 ]
 
-STATE_NAMES = ("x", "y", "theta", "v", "omega")
-INPUT_NAMES = ("tau_r", "tau_l")
-PARAMETER_NAMES = RobotParameters.PARAMETER_NAMES
-DISTURBANCE_INPUT_NAMES = ("force_x", "force_y", "force_theta", "accel_v", "accel_omega")
+#: Plant states: pose of the axle midpoint (group ``pose``) and the velocities (``velocity``).
+PLANT_STATES = Layout.concat("x", pose=layout("pose", [
+    ("x", "m", "position x of the axle midpoint"),
+    ("y", "m", "position y of the axle midpoint"),
+    ("theta", "rad", "heading"),
+]), velocity=layout("velocity", [
+    ("v", "m/s", "forward velocity"),
+    ("omega", "rad/s", "yaw rate"),
+]))
+#: Plant control inputs: the wheel torques.
+PLANT_INPUTS = layout("u", [
+    ("tau_r", "N.m", "right wheel torque"),
+    ("tau_l", "N.m", "left wheel torque"),
+])
+#: Plant parameters (the :class:`~dmeda_ctrl.config.RobotParameters` vector).
+PLANT_PARAMETERS = ROBOT_PARAMETER_LAYOUT
+#: Exogenous disturbance inputs (all 0 by default).
+PLANT_DISTURBANCES = layout("w", [
+    ("force_x", "N", "extra generalised disturbance force along x (added to disturbance_x)"),
+    ("force_y", "N", "extra generalised disturbance force along y (added to disturbance_y)"),
+    ("force_theta", "N.m", "extra disturbance torque (added to disturbance_theta)"),
+    ("accel_v", "m/s2", "extra acceleration disturbance on v"),
+    ("accel_omega", "rad/s2", "extra acceleration disturbance on omega"),
+])
+
+STATE_NAMES = PLANT_STATES.names
+INPUT_NAMES = PLANT_INPUTS.names
+PARAMETER_NAMES = PLANT_PARAMETERS.names
+DISTURBANCE_INPUT_NAMES = PLANT_DISTURBANCES.names
 
 
 def _split_parameters(p):
-    m, inertia, r, b = p[0], p[1], p[2], p[3]
-    fc = ca.vertcat(p[4], p[5], p[6])
-    eps = ca.vertcat(p[7], p[8], p[9])
-    vs = p[10]
-    return m, inertia, r, b, fc, eps, vs
+    q = PLANT_PARAMETERS.split(p)
+    fc = ca.vertcat(q["friction_x"], q["friction_y"], q["friction_theta"])
+    eps = ca.vertcat(q["disturbance_x"], q["disturbance_y"], q["disturbance_theta"])
+    return q["mass"], q["inertia"], q["wheel_radius"], q["track_width"], fc, eps, q["friction_smoothing"]
 
 
 def lumped_disturbance(x, p, w):
@@ -63,26 +92,29 @@ def lumped_disturbance(x, p, w):
         The accelerations the ESO must estimate.
     """
     m, inertia, _r, _b, fc, eps, vs = _split_parameters(p)
-    theta, v, omega = x[2], x[3], x[4]
+    xs, ws = PLANT_STATES.split(x), PLANT_DISTURBANCES.split(w)
+    theta, v, omega = xs["theta"], xs["v"], xs["omega"]
     c, s = ca.cos(theta), ca.sin(theta)
     qdot = ca.vertcat(v * c, v * s, omega)
     friction = fc * ca.tanh(qdot / vs)
-    gen = friction + eps + w[0:3]
-    xt_v = -(c * gen[0] + s * gen[1]) / m + w[3]
-    xt_w = -gen[2] / inertia + w[4]
+    gen = friction + eps + ca.vertcat(ws["force_x"], ws["force_y"], ws["force_theta"])
+    xt_v = -(c * gen[0] + s * gen[1]) / m + ws["accel_v"]
+    xt_w = -gen[2] / inertia + ws["accel_omega"]
     return ca.vertcat(xt_v, xt_w)
 
 
 def control_acceleration(u, p):
     """Known control acceleration M̄⁻¹ B̄ τ on (v, ω)."""
     m, inertia, r, b, *_ = _split_parameters(p)
+    us = PLANT_INPUTS.split(u)
     half = 0.5 * b
-    return ca.vertcat((u[0] + u[1]) / (r * m), half * (u[0] - u[1]) / (r * inertia))
+    return ca.vertcat((us["tau_r"] + us["tau_l"]) / (r * m), half * (us["tau_r"] - us["tau_l"]) / (r * inertia))
 
 
 def plant_rhs(x, u, p, w):
     """Right-hand side ẋ of the reduced plant as a CasADi expression (5,)."""
-    theta, v, omega = x[2], x[3], x[4]
+    xs = PLANT_STATES.split(x)
+    theta, v, omega = xs["theta"], xs["v"], xs["omega"]
     acc = control_acceleration(u, p) + lumped_disturbance(x, p, w)
     return ca.vertcat(v * ca.cos(theta), v * ca.sin(theta), omega, acc[0], acc[1])
 
@@ -101,12 +133,18 @@ class PlantModel:
         ``control_acceleration(u, p) -> acc[2]``.
     params : RobotParameters
         Numerical defaults for ``p`` (``params.as_vector()``).
+    states, inputs, parameters, disturbances : Layout
+        Named layouts of ``x``, ``u``, ``p`` (defaults from *params*) and ``w``.
     """
 
     f: ca.Function
     disturbance: ca.Function
     control_acc: ca.Function
     params: RobotParameters
+    states: Layout = PLANT_STATES
+    inputs: Layout = PLANT_INPUTS
+    parameters: Layout = PLANT_PARAMETERS
+    disturbances: Layout = PLANT_DISTURBANCES
 
     @property
     def p0(self) -> np.ndarray:
@@ -115,7 +153,7 @@ class PlantModel:
 
     def rhs(self, x, u, w=None, p=None) -> np.ndarray:
         """Evaluate ẋ numerically (NumPy in, NumPy out)."""
-        w = np.zeros(len(DISTURBANCE_INPUT_NAMES)) if w is None else w
+        w = np.zeros(self.disturbances.size) if w is None else w
         p = self.p0 if p is None else p
         return np.asarray(self.f(x, u, p, w), dtype=float).ravel()
 
@@ -129,14 +167,12 @@ def plant_model(params: RobotParameters | None = None) -> PlantModel:
         Numerical defaults; the Functions keep ``p`` symbolic so they stay tunable.
     """
     params = params or RobotParameters()
-    x = ca.SX.sym("x", len(STATE_NAMES))
-    u = ca.SX.sym("u", len(INPUT_NAMES))
-    p = ca.SX.sym("p", len(PARAMETER_NAMES))
-    w = ca.SX.sym("w", len(DISTURBANCE_INPUT_NAMES))
+    x, u, p, w = PLANT_STATES.sym(), PLANT_INPUTS.sym(), PLANT_PARAMETERS.sym(), PLANT_DISTURBANCES.sym()
     f = ca.Function("plant", [x, u, p, w], [plant_rhs(x, u, p, w)],
                     ["x", "u", "p", "w"], ["xdot"])
     dist = ca.Function("lumped_disturbance", [x, p, w], [lumped_disturbance(x, p, w)],
                        ["x", "p", "w"], ["xt"])
     acc = ca.Function("control_acceleration", [u, p], [control_acceleration(u, p)],
                       ["u", "p"], ["acc"])
-    return PlantModel(f=f, disturbance=dist, control_acc=acc, params=params)
+    return PlantModel(f=f, disturbance=dist, control_acc=acc, params=params,
+                      parameters=params.layout())

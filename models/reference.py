@@ -33,8 +33,7 @@ File format (JSON)::
 
 from __future__ import annotations
 
-import difflib
-import json
+import dataclasses
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -47,9 +46,18 @@ import numpy as np
 
 from dmeda_ctrl.errors import ReferenceFileError
 from dmeda_ctrl.options import require_finite
-from dmeda_ctrl.io import atomic_write_text, dumps_json
+from dmeda_ctrl.reference_table import (
+    REFERENCE_FORMAT,
+    REFERENCE_LAYOUT,
+    REFERENCE_NAMES,
+    SERIES_KEYS,
+    TABLE_KEYS,
+    ReferenceTable,
+    suggest,
+)
 
 __all__ = [
+    "REFERENCE_LAYOUT",
     "REFERENCE_NAMES",
     "TABLE_KEYS",
     "REFERENCE_FORMAT",
@@ -63,14 +71,7 @@ __all__ = [
     "reference_from_spec",
 ]
 
-REFERENCE_NAMES = ("x_r", "y_r", "theta_r", "v_r", "omega_r", "dv_r", "domega_r")
-"""Names of the 7 entries of the reference vector."""
-REFERENCE_FORMAT = "dmeda-reference"
-_SERIES_KEYS = ("t", "x", "y", "theta", "v", "omega", "dv", "domega")
-_REQUIRED_KEYS = ("t", "x", "y", "theta", "v", "omega")
 _METHODS = ("interpolant", "pw_lin")
-TABLE_KEYS = ("format", "version") + _SERIES_KEYS + ("meta",)
-"""Accepted top-level keys of a reference file."""
 
 
 @dataclass(frozen=True)
@@ -89,9 +90,9 @@ class Reference:
         Start time [s].
     meta : dict
         Free-form metadata (saved in the ``meta`` field of a file).
-    table : dict or None
-        The samples a table reference was built from (keys of the file format,
-        NumPy arrays; θ unwrapped); ``None`` for analytic references.
+    table : ReferenceTable or None
+        The samples a table reference was built from (θ unwrapped); ``None`` for analytic
+        references.
     """
 
     function: ca.Function
@@ -99,7 +100,7 @@ class Reference:
     duration: float | None = None
     t0: float = 0.0
     meta: Mapping[str, Any] | None = field(default=None, compare=False)
-    table: Mapping[str, np.ndarray] | None = field(default=None, repr=False, compare=False)
+    table: ReferenceTable | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         fun = self.function
@@ -139,31 +140,29 @@ class Reference:
         r = self.evaluate(self.t0)
         return float(r[0]), float(r[1]), float(r[2])
 
-    def to_table(self, times: Sequence[float] | np.ndarray | None = None) -> dict[str, Any]:
-        """Sample into a mapping in the reference-file format.
+    def to_table(self, times: Sequence[float] | np.ndarray | None = None) -> ReferenceTable:
+        """Sample into a :class:`~dmeda_ctrl.reference_table.ReferenceTable`.
 
         Parameters
         ----------
         times : array_like, optional
             Sample times (strictly increasing). Defaults to the original samples of a
             table reference; required for analytic references.
+
+        Returns
+        -------
+        ReferenceTable
         """
+        meta = dict(self.meta or {})
+        meta.setdefault("source", self.name)
         if times is None:
             if self.table is None:
                 raise ReferenceFileError(
                     f"reference {self.name!r} is analytic: to_table needs explicit sample times")
-            data = {k: np.array(v, dtype=float) for k, v in self.table.items()}
-        else:
-            times = np.asarray(times, dtype=float).ravel()
-            vals = self.sample(times)
-            data = {"t": times}
-            for key, col in zip(_SERIES_KEYS[1:], vals.T):
-                data[key] = col
-        table = {"format": REFERENCE_FORMAT, "version": 1, **data}
-        meta = dict(self.meta or {})
-        meta.setdefault("source", self.name)
-        table["meta"] = meta
-        return table
+            return dataclasses.replace(self.table, meta=meta)
+        times = np.asarray(times, dtype=float).ravel()
+        vals = self.sample(times)
+        return ReferenceTable(times, *vals.T, meta=meta, name=self.name)
 
 
 def _analytic(name: str, t: ca.SX, ref: list, meta: dict) -> Reference:
@@ -214,40 +213,6 @@ def circle_reference(radius: float = 2.0, speed: float = 0.5,
     return _analytic("circle", t, ref, meta)
 
 
-def _as_series(key: str, values: Any) -> np.ndarray:
-    if isinstance(values, (str, bytes)) or not isinstance(values, (Sequence, np.ndarray)):
-        raise ReferenceFileError(f"reference field {key!r} must be an array of numbers")
-    out = np.empty(len(values))
-    for i, val in enumerate(values):
-        if isinstance(val, bool) or val is None:
-            raise ReferenceFileError(f"reference field {key!r}[{i}] is not a finite number: {val!r}")
-        try:
-            out[i] = float(val)
-        except (TypeError, ValueError):
-            raise ReferenceFileError(
-                f"reference field {key!r}[{i}] is not a number: {val!r}") from None
-        if not math.isfinite(out[i]):
-            raise ReferenceFileError(f"reference field {key!r}[{i}] is not finite: {val!r}")
-    return out
-
-
-def _validate_series(series: dict[str, np.ndarray]) -> None:
-    n = len(series["t"])
-    for key, arr in series.items():
-        if len(arr) != n:
-            raise ReferenceFileError(
-                f"reference field {key!r} has {len(arr)} samples but 't' has {n}")
-    if n < 2:
-        raise ReferenceFileError(f"a reference needs at least 2 samples, got {n}")
-    steps = np.diff(series["t"])
-    bad = np.flatnonzero(steps <= 0)
-    if bad.size:
-        i = int(bad[0]) + 1
-        raise ReferenceFileError(
-            f"reference time 't' must be strictly increasing: t[{i}] = {series['t'][i]!r} "
-            f"<= t[{i - 1}] = {series['t'][i - 1]!r} (index {i})")
-
-
 def table_reference(t, x, y, theta, v, omega, dv=None, domega=None,
                     meta: Mapping[str, Any] | None = None, name: str = "table",
                     method: str = "interpolant") -> Reference:
@@ -271,27 +236,22 @@ def table_reference(t, x, y, theta, v, omega, dv=None, domega=None,
         piecewise-linear expression without call nodes (O(N) nodes; for tools that accept
         only elementary SX operations, e.g. symbolic FMU export).
 
+    Returns
+    -------
+    Reference
+
     Raises
     ------
     ReferenceFileError
         Unequal lengths, fewer than 2 samples, non-finite values, non-increasing *t*.
     """
-    series = {"t": _as_series("t", t)}
-    for key, vals in zip(_SERIES_KEYS[1:6], (x, y, theta, v, omega)):
-        series[key] = _as_series(key, vals)
-    for key, vals in (("dv", dv), ("domega", domega)):
-        if vals is not None:
-            series[key] = _as_series(key, vals)
-    _validate_series(series)
-    tt = series["t"]
-    series["theta"] = np.unwrap(series["theta"])
-    if "dv" not in series:
-        series["dv"] = np.gradient(series["v"], tt)
-    if "domega" not in series:
-        series["domega"] = np.gradient(series["omega"], tt)
-    table = {k: series[k] for k in _SERIES_KEYS}
-    values = np.column_stack([table[k] for k in _SERIES_KEYS[1:]])
-    t0, t1 = float(tt[0]), float(tt[-1])
+    table = ReferenceTable(t, x, y, theta, v, omega, dv=dv, domega=domega, meta=meta or {}, name=name)
+    return reference_from_table(table, method=method)
+
+
+def _interpolated(table: ReferenceTable, method: str) -> ca.Function:
+    tt, values = table.t, table.values()
+    t0, t1 = table.t0, float(tt[-1])
     ts = ca.SX.sym("t")
     clamped = ca.fmin(ca.fmax(ts, t0), t1)
     if method == "interpolant":
@@ -302,106 +262,86 @@ def table_reference(t, x, y, theta, v, omega, dv=None, domega=None,
         inside = ca.vertcat(*[ca.pw_lin(clamped, grid, ca.DM(values[:, k])) for k in range(7)])
     else:
         raise ReferenceFileError(
-            f"unknown interpolation method {method!r}{_suggest(str(method), _METHODS)} "
+            f"unknown interpolation method {method!r}{suggest(str(method), _METHODS)} "
             f"valid: {', '.join(_METHODS)}")
     outside = ca.logic_or(ts < t0, ts > t1)
     ref = ca.vertcat(inside[0], inside[1], inside[2],
                      *[ca.if_else(outside, 0.0, inside[k]) for k in range(3, 7)])
-    fun = ca.Function("reference", [ts], [ref], ["t"], ["ref"])
-    return Reference(function=fun, name=name, duration=t1 - t0, t0=t0,
-                     meta=dict(meta or {}), table=table)
+    return ca.Function("reference", [ts], [ref], ["t"], ["ref"])
 
 
-def _suggest(key: str, valid: Sequence[str]) -> str:
-    close = difflib.get_close_matches(key, list(valid), n=1)
-    return f"; did you mean {close[0]!r}?" if close else ""
-
-
-def reference_from_table(data: Mapping[str, Any], where: str = "reference table",
+def reference_from_table(data: ReferenceTable | Mapping[str, Any], where: str = "reference table",
                          method: str = "interpolant") -> Reference:
-    """Build a :class:`Reference` from a mapping in the file format (validated).
+    """Build a :class:`Reference` from a table (or a mapping in the file format, validated).
 
-    *method* is passed to :func:`table_reference`.
+    Parameters
+    ----------
+    data : ReferenceTable or mapping
+        The samples.
+    where : str
+        Origin of a mapping (prefix of error messages).
+    method : {"interpolant", "pw_lin"}
+        See :func:`table_reference`.
+
+    Returns
+    -------
+    Reference
     """
-    if not isinstance(data, Mapping):
-        raise ReferenceFileError(f"{where}: top level must be a JSON object")
-    for key in data:
-        if key not in TABLE_KEYS:
-            raise ReferenceFileError(
-                f"{where}: unknown field {key!r}{_suggest(str(key), TABLE_KEYS)} "
-                f"valid fields: {', '.join(TABLE_KEYS)}")
-    missing = [k for k in _REQUIRED_KEYS if k not in data]
-    if missing:
-        raise ReferenceFileError(f"{where}: missing field(s) {', '.join(map(repr, missing))}")
-    if "format" in data and data["format"] != REFERENCE_FORMAT:
-        raise ReferenceFileError(
-            f"{where}: field 'format' must be {REFERENCE_FORMAT!r}, got {data['format']!r}")
-    if "version" in data and data["version"] != 1:
-        raise ReferenceFileError(f"{where}: unsupported version {data['version']!r} (expected 1)")
-    meta = data.get("meta")
-    if meta is not None and not isinstance(meta, Mapping):
-        raise ReferenceFileError(f"{where}: field 'meta' must be an object")
-    try:
-        return table_reference(*(data[k] for k in _REQUIRED_KEYS), dv=data.get("dv"),
-                               domega=data.get("domega"), meta=meta,
-                               name=str((meta or {}).get("name", "table")), method=method)
-    except ReferenceFileError as exc:
-        raise ReferenceFileError(f"{where}: {exc}") from None
+    table = data if isinstance(data, ReferenceTable) else ReferenceTable.from_mapping(data, where)
+    return Reference(function=_interpolated(table, method), name=table.name, duration=table.duration,
+                     t0=table.t0, meta=dict(table.meta), table=table)
 
 
 def load_reference(path: str | os.PathLike[str], method: str = "interpolant") -> Reference:
-    """Read a reference-trajectory JSON file (validated, see module docstring).
+    """Read a reference-trajectory JSON file (validated, see :mod:`dmeda_ctrl.reference_table`).
 
-    *method* (``"interpolant"`` or ``"pw_lin"``) is passed to :func:`table_reference`.
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    method : {"interpolant", "pw_lin"}
+        See :func:`table_reference`.
+
+    Returns
+    -------
+    Reference
 
     Raises
     ------
     ReferenceFileError
         Unreadable file, malformed JSON, unknown/missing fields, bad samples.
     """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ReferenceFileError(f"cannot read reference file {str(path)!r}: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise ReferenceFileError(f"reference file {str(path)!r} is not UTF-8 text") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ReferenceFileError(
-            f"reference file {str(path)!r} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
-    ref = reference_from_table(data, where=f"reference file {str(path)!r}", method=method)
-    if ref.name == "table":
-        ref = Reference(function=ref.function, name=path.stem, duration=ref.duration,
-                        t0=ref.t0, meta=ref.meta, table=ref.table)
-    return ref
+    return reference_from_table(ReferenceTable.load(path), method=method)
 
 
-def save_reference(reference_or_table: Reference | Mapping[str, Any],
+def save_reference(reference_or_table: Reference | ReferenceTable | Mapping[str, Any],
                    path: str | os.PathLike[str],
                    times: Sequence[float] | np.ndarray | None = None) -> Path:
-    """Write a reference (or a table mapping) as a JSON reference file, atomically.
+    """Write a reference (or a table) as a JSON reference file, atomically.
 
     Parameters
     ----------
-    reference_or_table : Reference or mapping
+    reference_or_table : Reference, ReferenceTable or mapping
         A :class:`Reference` (sampled at *times*, or at its own samples for table
-        references) or a mapping in the file format (validated before writing).
+        references), a table, or a mapping in the file format (validated before writing).
     path : path-like
         Target file.
     times : array_like, optional
         Sample times; required for analytic references.
+
+    Returns
+    -------
+    Path
     """
     if isinstance(reference_or_table, Reference):
         table = reference_or_table.to_table(times)
+    elif isinstance(reference_or_table, ReferenceTable):
+        table = reference_or_table if times is None else reference_from_table(reference_or_table).to_table(times)
     else:
-        ref = reference_from_table(reference_or_table)
-        table = ref.to_table(times)
-        if times is None:  # keep the given (not unwrapped) angles and meta verbatim
-            table["theta"] = np.asarray(reference_or_table["theta"], dtype=float)
-            table["meta"] = dict(reference_or_table.get("meta") or {})
-    return atomic_write_text(path, dumps_json(table) + "\n")
+        table = ReferenceTable.from_mapping(reference_or_table)
+        if times is not None:
+            table = reference_from_table(table).to_table(times)
+    return table.save(path)
 
 
 def reference_from_spec(spec: str, method: str = "interpolant") -> Reference:
@@ -418,5 +358,5 @@ def reference_from_spec(spec: str, method: str = "interpolant") -> Reference:
     if spec.lower().endswith(".json") or os.path.exists(spec):
         return load_reference(spec, method=method)
     raise ReferenceFileError(
-        f"unknown reference {spec!r}{_suggest(spec, ('line', 'circle'))} "
+        f"unknown reference {spec!r}{suggest(spec, ('line', 'circle'))} "
         "(expected 'line', 'circle' or a path to a .json reference file)")

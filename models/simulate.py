@@ -31,38 +31,22 @@ import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.errors import ModelError, SimulationError
-from dmeda_ctrl.io import atomic_path
+from dmeda_ctrl.options import require_positive
+from dmeda_ctrl.rng import make_rng
 
 from .closed_loop import ClosedLoop
 from .compiled import compile_function
+from .evaluate import call_into
+from .integrators import rk4_expr, rk4_step
+from .results import SimulationResult, assemble_result, output_function
 
 __all__ = ["SimulationResult", "simulate", "rk4_step", "FixedStepSimulator", "fixed_step_simulator",
-           "output_function"]
+           "output_function"]  # SimulationResult, rk4_step, output_function re-exported for users
 
 _METHODS = ("rk4", "cvodes")
 _DELAY_METHODS = ("shift", "pade")
-#: The last RK4 stage is evaluated at t_k + _END·dt, i.e. just before t_{k+1}: a step then
-#: sees piecewise-constant inputs (disturbance edges, table kinks) as they are on the open
-#: interval (t_k, t_{k+1}), which makes edges lying on the time grid exact.
-_END = 1.0 - 1e-9
 #: Doubles per chunk of stored states (bounds the memory of long runs).
 _CHUNK_DOUBLES = 2_000_000
-
-
-def rk4_step(f: ca.Function, dt: float, name: str = "rk4_step") -> ca.Function:
-    """One RK4 step of ``f(x, t, p, noise, ...) -> xdot`` (extra inputs held constant).
-
-    Returns ``name(x, t, p, noise, ...) -> x_next``.
-    """
-    ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
-    x, t, rest = ins[0], ins[1], ins[2:]
-    k1 = f(x, t, *rest)
-    k2 = f(x + 0.5 * dt * k1, t + 0.5 * dt, *rest)
-    k3 = f(x + 0.5 * dt * k2, t + 0.5 * dt, *rest)
-    k4 = f(x + dt * k3, t + _END * dt, *rest)
-    x_next = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function(name, ins, [x_next], [f.name_in(i) for i in range(f.n_in())], ["x_next"],
-                       {"cse": True})
 
 
 def _shift_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
@@ -77,15 +61,7 @@ def _shift_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
     xk, buf = xb[:n], xb[n:]
     applied = buf[0:w]
     _, fresh = loop.core(xk, t, p, noise, applied)
-
-    def rate(xx, tt):
-        return loop.core(xx, tt, p, noise, applied)[0]
-
-    k1 = rate(xk, t)
-    k2 = rate(xk + 0.5 * dt * k1, t + 0.5 * dt)
-    k3 = rate(xk + 0.5 * dt * k2, t + 0.5 * dt)
-    k4 = rate(xk + dt * k3, t + _END * dt)
-    x_next = xk + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x_next = rk4_expr(lambda xx, tt: loop.core(xx, tt, p, noise, applied)[0], xk, t, dt)
     out = ca.vertcat(x_next, buf[w:], fresh)
     return ca.Function("rk4_shift_step", [xb, t, p, noise], [out, ca.vertcat(x_next, applied)],
                        ["x", "t", "p", "noise"], ["x_next", "y"], {"cse": True})
@@ -174,113 +150,7 @@ def fixed_step_simulator(loop: ClosedLoop, dt: float = 1e-3, delay_method: str =
                               n_shift=n_shift, compiled=compiled, compile_seconds=seconds)
 
 
-@dataclass(frozen=True, eq=False)
-class SimulationResult:
-    """Time series and metrics of one closed-loop simulation.
-
-    Attributes
-    ----------
-    t : ndarray (N,)
-        Sample times [s].
-    states : ndarray (N, n)
-        Closed-loop states (:attr:`state_names`; the fixed-step shift-register delay keeps
-        no delay states).
-    state_names : tuple of str
-    refs : ndarray (N, 7)
-        Reference vector.
-    commands : ndarray (N, 2)
-        Kinematic command V_c = (v_c, ω_c).
-    torques : ndarray (N, 2)
-        Applied wheel torques (τ_r, τ_l) [N·m] (after saturation and delay).
-    torque_commands : ndarray (N, 2)
-        Commanded (saturated) torques before the delay.
-    z2 : ndarray (N, 2)
-        ESO disturbance estimate on (v, ω).
-    xt : ndarray (N, 2)
-        True lumped disturbance on (v, ω).
-    errors : ndarray (N, 3)
-        Robot-frame tracking errors (e_x, e_y, e_θ).
-    metrics : TrackingMetrics
-        :func:`~.metrics.tracking_metrics` of the run.
-    meta : dict
-        Method, dt, seed, effective delay, controller, reference, disturbance, ...
-    """
-
-    t: np.ndarray
-    states: np.ndarray
-    state_names: tuple[str, ...]
-    refs: np.ndarray
-    commands: np.ndarray
-    torques: np.ndarray
-    torque_commands: np.ndarray
-    z2: np.ndarray
-    xt: np.ndarray
-    errors: np.ndarray
-    metrics: Any
-    meta: dict[str, Any] = field(default_factory=dict)
-
-    def state(self, name: str) -> np.ndarray:
-        """Time series of state *name*."""
-        if name not in self.state_names:
-            raise ModelError(f"unknown state {name!r}; states: {', '.join(self.state_names)}")
-        return self.states[:, self.state_names.index(name)]
-
-    @property
-    def position_error(self) -> np.ndarray:
-        """Euclidean position error ‖(x, y) − (x_r, y_r)‖ (N,)."""
-        return np.hypot(self.states[:, 0] - self.refs[:, 0], self.states[:, 1] - self.refs[:, 1])
-
-    def to_dict(self, series: bool = False) -> dict[str, Any]:
-        """Metrics and metadata (plus the time series with ``series=True``)."""
-        out = dict(self.metrics.to_dict())
-        out["meta"] = dict(self.meta)
-        if series:
-            out["series"] = {name: col for name, col in self._columns().items()}
-        return out
-
-    def _columns(self) -> dict[str, np.ndarray]:
-        cols = {"t": self.t}
-        cols.update({n: self.states[:, i] for i, n in enumerate(self.state_names)})
-        ref_names = ("x_r", "y_r", "theta_r", "v_r", "omega_r", "dv_r", "domega_r")
-        cols.update({n: self.refs[:, i] for i, n in enumerate(ref_names)})
-        for prefix, arr, names in (("", self.commands, ("v_c", "omega_c")),
-                                   ("", self.torques, ("tau_r", "tau_l")),
-                                   ("", self.torque_commands, ("tau_r_cmd", "tau_l_cmd")),
-                                   ("", self.z2, ("z2_v_est", "z2_omega_est")),
-                                   ("", self.xt, ("xt_v", "xt_omega")),
-                                   ("", self.errors, ("e_x", "e_y", "e_theta"))):
-            cols.update({prefix + n: arr[:, i] for i, n in enumerate(names)})
-        cols["position_error"] = self.position_error
-        return cols
-
-    def save_csv(self, path: str | Path, every: int = 1) -> Path:
-        """Write the time series as CSV (header row; every *every*-th sample), atomically."""
-        every = max(1, int(every))
-        cols = self._columns()
-        data = np.column_stack(list(cols.values()))[::every]
-        with atomic_path(path) as tmp:
-            np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
-        return Path(path)
-
-    def plot(self, path: str | Path | None = None):
-        """Tracking figure (XY path, position error, v/ω vs commands, z2 vs x_t).
-
-        Saved to *path* when given (atomically); returns the matplotlib Figure.
-        """
-        from .plots import save_figure, tracking_figure
-
-        title = (f"{self.meta.get('controller', '')} tracking {self.meta.get('reference', '')} "
-                 f"(disturbance {self.meta.get('disturbance', '')})")
-        fig = tracking_figure(self.t, self.states[:, :5], self.refs, commands=self.commands,
-                              z2=self.z2, xt=self.xt, title=title)
-        if path is not None:
-            save_figure(fig, path)
-        return fig
-
-
 def _validate(duration: Any, dt: Any, method: str) -> tuple[float, float]:
-    from dmeda_ctrl.options import require_positive
-
     duration = require_positive("duration", duration)
     dt = require_positive("dt", dt)
     if method not in _METHODS:
@@ -294,18 +164,8 @@ def _noise_samples(loop: ClosedLoop, n_steps: int, seed: Any) -> np.ndarray | No
     level = loop.options.noise
     if level == 0:
         return None
-    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    rng = make_rng(seed)
     return rng.uniform(-level, level, size=(n_steps, 2))
-
-
-def _call_into(fun: ca.Function, args: list[np.ndarray], results: list[np.ndarray]) -> None:
-    """Evaluate *fun* on contiguous NumPy buffers (zero-copy, column-major nonzeros)."""
-    buf, evaluate = fun.buffer()
-    for i, a in enumerate(args):
-        buf.set_arg(i, memoryview(a))
-    for i, r in enumerate(results):
-        buf.set_res(i, memoryview(r))
-    evaluate()
 
 
 def _run_fixed(loop: ClosedLoop, sim: FixedStepSimulator, x0: np.ndarray, p: np.ndarray,
@@ -330,7 +190,7 @@ def _run_fixed(loop: ClosedLoop, sim: FixedStepSimulator, x0: np.ndarray, p: np.
     for c in range(n_chunks):
         k0 = c * m
         start = x_last.copy()
-        _call_into(sim.chunk, [start, times[k0:k0 + m], p, nz[k0:k0 + m]],
+        call_into(sim.chunk, [start, times[k0:k0 + m], p, nz[k0:k0 + m]],
                    [x_last, out[k0 + 1:k0 + 1 + m]])
     if not sim.n_shift:
         return out[:n_steps + 1]
@@ -372,44 +232,6 @@ def _run_cvodes(loop: ClosedLoop, x0: np.ndarray, p: np.ndarray, times: np.ndarr
     return out
 
 
-def output_function(loop: ClosedLoop, samples: int = 10_000, compile: bool = True,
-                    cache_directory: str | Path | None = None, core: bool = False) -> ca.Function:
-    """``loop.outputs`` (or ``loop.core_outputs`` with *core*) mapped over *samples* points.
-
-    Compiled (cached) unless ``compile=False``.
-    """
-    fun = loop.core_outputs if core else loop.outputs
-    mapped = fun.map("sim_core_outputs" if core else "sim_outputs", "serial", int(samples), [2], [])
-    return compile_function(mapped, directory=cache_directory).function if compile else mapped
-
-
-def _signals(loop: ClosedLoop, fun: ca.Function, states: np.ndarray, times: np.ndarray,
-             p: np.ndarray, noise: np.ndarray | None, applied: np.ndarray | None = None
-             ) -> dict[str, np.ndarray]:
-    """Evaluate the mapped outputs at every sample (chunked, zero-copy)."""
-    n = times.size
-    m = fun.size2_in(1)
-    total = -(-n // m) * m
-    full = np.zeros((total, fun.size1_in(0)))
-    full[:n] = states
-    ts = np.full(total, times[-1])
-    ts[:n] = times
-    nz = np.zeros((total, 2))
-    if noise is not None:
-        k = min(n, noise.shape[0])
-        nz[:k] = noise[:k]
-    p = np.ascontiguousarray(p, dtype=float)
-    args = [full, ts, None, nz]
-    if applied is not None:
-        ap = np.zeros((total, applied.shape[1]))
-        ap[:n] = applied
-        args.append(ap)
-    res = [np.zeros((total, fun.size1_out(i))) for i in range(fun.n_out())]
-    for k0 in range(0, total, m):
-        _call_into(fun, [p if a is None else a[k0:k0 + m] for a in args], [r[k0:k0 + m] for r in res])
-    return {name: r[:n] for name, r in zip(loop.outputs.name_out(), res)}
-
-
 def simulate(loop: ClosedLoop, duration: float, dt: float = 1e-3, method: str = "rk4",
              seed: int | np.random.Generator | None = None, x0: np.ndarray | None = None,
              p: np.ndarray | None = None, initial_offset: float = 0.0,
@@ -430,7 +252,7 @@ def simulate(loop: ClosedLoop, duration: float, dt: float = 1e-3, method: str = 
     x0 : array_like, optional
         Initial state (default ``loop.x0(initial_offset)``).
     p : array_like, optional
-        Parameter vector (default ``loop.p0``; see ``loop.parameters(**named)``).
+        Parameter vector (default ``loop.p0``; see ``loop.parameter_vector(**named)``).
     initial_offset : float
         Lateral initial offset [m] when *x0* is not given.
     delay_method : {"shift", "pade"}
@@ -494,11 +316,6 @@ def simulate(loop: ClosedLoop, duration: float, dt: float = 1e-3, method: str = 
         bad = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
         raise SimulationError(f"the simulation diverged (non-finite state at t = {times[bad]:.6g} s); "
                               "try a smaller dt or method='cvodes'")
-    if method == "rk4":
-        out_fun = sim.outputs
-    else:
-        out_fun = output_function(loop, min(times.size, 10_000), compile=compile)
-    sig = _signals(loop, out_fun, states, times, p, noise, applied)
     if n_shift:
         meta.update(delay=n_shift * dt, delay_method="shift")
     elif loop.options.delay > 0:
@@ -506,12 +323,6 @@ def simulate(loop: ClosedLoop, duration: float, dt: float = 1e-3, method: str = 
     else:
         meta["delay"] = 0.0
     meta["delay_signal"] = loop.options.delay_signal
-    from .metrics import tracking_metrics
-
-    edges = loop.disturbance.profile.edges_until(times[-1])
-    metrics = tracking_metrics(times, states[:, :5], sig["ref"], z2=sig["z2"], xt=sig["xt"],
-                               edges=edges, commands=sig["vc"])
-    names = loop.state_names[:states.shape[1]]
-    return SimulationResult(t=times, states=states, state_names=names, refs=sig["ref"],
-                            commands=sig["vc"], torques=sig["tau_applied"], torque_commands=sig["tau"],
-                            z2=sig["z2"], xt=sig["xt"], errors=sig["e"], metrics=metrics, meta=meta)
+    out_fun = sim.outputs if method == "rk4" else output_function(loop, min(times.size, 10_000),
+                                                                   compile=compile)
+    return assemble_result(loop, times, states, p, meta, noise=noise, applied=applied, outputs=out_fun)

@@ -30,6 +30,7 @@ import numpy as np
 
 from dmeda_ctrl.errors import MapError, PlanningError
 from dmeda_ctrl.options import require_positive
+from dmeda_ctrl.reference_table import ReferenceTable
 
 from .grid import GridMap
 
@@ -70,18 +71,30 @@ class TrajectoryResult:
     duration: float
     meta: dict = field(default_factory=dict)
 
-    def table(self) -> dict[str, Any]:
-        """The reference in the shared file format (a plain dict)."""
+    def table(self) -> ReferenceTable:
+        """The reference as the shared :class:`~dmeda_ctrl.reference_table.ReferenceTable`.
+
+        Returns
+        -------
+        ReferenceTable
+        """
         return reference_table(self)
 
 
-def reference_table(traj: TrajectoryResult) -> dict[str, Any]:
-    """``{"format": "dmeda-reference", "version": 1, "t": [...], ..., "meta": {...}}``."""
-    out: dict[str, Any] = {"format": "dmeda-reference", "version": 1}
-    for key in ("t", "x", "y", "theta", "v", "omega", "dv", "domega"):
-        out[key] = [float(v) for v in getattr(traj, key)]
-    out["meta"] = dict(traj.meta)
-    return out
+def reference_table(traj: TrajectoryResult) -> ReferenceTable:
+    """The samples of *traj* as a :class:`~dmeda_ctrl.reference_table.ReferenceTable`.
+
+    Parameters
+    ----------
+    traj : TrajectoryResult
+        A time-parameterised path.
+
+    Returns
+    -------
+    ReferenceTable
+    """
+    return ReferenceTable(traj.t, traj.x, traj.y, traj.theta, traj.v, traj.omega, traj.dv, traj.domega,
+                          meta=dict(traj.meta), name=str(traj.meta.get("name", "planned")))
 
 
 def _spline(points: np.ndarray):
@@ -225,7 +238,17 @@ def _time_parameterise(spl, s_end: float, v_max: float, a_max: float, omega_max:
 
 
 def save_reference_json(traj: TrajectoryResult, path: str | os.PathLike[str]) -> Path:
-    """Write *traj* as a ``dmeda-reference`` JSON file (through ``models.reference.save_reference``)."""
-    from dmeda_ctrl.models.reference import save_reference
+    """Write *traj* as a ``dmeda-reference`` JSON file, atomically.
 
-    return Path(save_reference(reference_table(traj), path))
+    Parameters
+    ----------
+    traj : TrajectoryResult
+        A time-parameterised path.
+    path : path-like
+        Target file.
+
+    Returns
+    -------
+    Path
+    """
+    return reference_table(traj).save(path)

@@ -200,7 +200,7 @@ def test_closed_loop_gains_are_tunable():
                              start_values={"kv": 40.0, "eso_beta1": 30.0, "eso_beta2": 225.0, "mass": 24.0})
     _, fmu = _states(res, loop.state_names)
     native = simulate(loop, 3.0, 1e-3, method="rk4",
-                      p=loop.parameters(kv=40.0, eso_beta1=30.0, eso_beta2=225.0, mass=24.0))
+                      p=loop.parameter_vector(kv=40.0, eso_beta1=30.0, eso_beta2=225.0, mass=24.0))
     assert np.max(np.abs(fmu - native.states)) < 1e-9
 
 

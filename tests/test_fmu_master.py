@@ -90,7 +90,7 @@ def test_parameters_are_passed_to_the_fmu():
     from dmeda_ctrl.models.simulate import simulate
 
     loop = cache.closed_loop("line")
-    p = loop.parameters(mass=30.0, disturbance_x=-3.0)
+    p = loop.parameter_vector(mass=30.0, disturbance_x=-3.0)
     res = cosimulate(cache.plant_fmu(3), loop, duration=2.0, step=1e-3, coupling="stage", p=p)
     native = simulate(loop, 2.0, 1e-3, method="rk4", p=p)
     assert np.max(np.abs(res.states - native.states)) < 1e-10

@@ -79,10 +79,10 @@ def test_closed_loop_layout(paper_loop):
     assert loop.n_states == loop.n_core == 9
     assert loop.parameter_names[-7:] == ("kx", "ky", "ktheta", "eso_beta1", "eso_beta2", "kv", "komega")
     assert loop.f.name() == "closed_loop" and loop.f.name_in() == ["x", "t", "p"]
-    p = loop.parameters(kv=80.0, eso_beta1=40.0)
+    p = loop.parameter_vector(kv=80.0, eso_beta1=40.0)
     assert p[loop.parameter_names.index("kv")] == 80.0 and p[loop.parameter_names.index("komega")] == 100.0
     with pytest.raises(ModelError, match="unknown closed-loop parameter 'kvv'"):
-        loop.parameters(kvv=1.0)
+        loop.parameter_vector(kvv=1.0)
     x0 = loop.x0(initial_offset=0.5)  # circle starts at (0, -2) heading +x: left is +y
     np.testing.assert_allclose(x0[:5], [0.0, -1.5, 0.0, 0.5, 0.25], atol=1e-12)
     none = closed_loop(reference=circle_reference(), disturbance_spec="none")

@@ -90,7 +90,7 @@ def test_table_reference_finite_differences_of_dv():
     t = np.linspace(0.0, 1.0, 11)
     v = t ** 2
     ref = table_reference(t, t, 0 * t, 0 * t, v, 0 * t)
-    assert ref.table["dv"][5] == pytest.approx(2 * t[5], abs=1e-12)  # exact for quadratics
+    assert ref.table.dv[5] == pytest.approx(2 * t[5], abs=1e-12)  # exact for quadratics
 
 
 @pytest.mark.parametrize("bad, match", [
@@ -177,7 +177,7 @@ def test_missing_field_and_malformed_json(tmp_path):
     broken.write_text("{\"t\": [0, 1")
     with pytest.raises(ReferenceFileError, match="broken.json.*not valid JSON"):
         load_reference(broken)
-    with pytest.raises(ReferenceFileError, match="cannot read"):
+    with pytest.raises(ReferenceFileError, match="does not exist"):
         load_reference(tmp_path / "absent.json")
 
 

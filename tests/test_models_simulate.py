@@ -206,7 +206,7 @@ def test_parameters_change_without_rebuild():
 
     loop = closed_loop(reference="line", disturbance_spec="square")
     sim = fixed_step_simulator(loop, 2e-3)
-    slow = simulate(loop, 60.0, dt=2e-3, simulator=sim, p=loop.parameters(eso_beta1=4.0, eso_beta2=4.0))
+    slow = simulate(loop, 60.0, dt=2e-3, simulator=sim, p=loop.parameter_vector(eso_beta1=4.0, eso_beta2=4.0))
     fast = simulate(loop, 60.0, dt=2e-3, simulator=sim)
     assert slow.metrics.disturbance_estimate_error_max > 10 * fast.metrics.disturbance_estimate_error_max
     assert not math.isclose(slow.metrics.itae_position, fast.metrics.itae_position)

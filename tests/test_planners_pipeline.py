@@ -74,7 +74,7 @@ def test_trajectory_respects_limits_and_format(tmp_path):
     assert not g.blocked[cells[:, 1], cells[:, 0]].any()
     # the curve's length is between the straight line and the raw grid path
     assert math.hypot(7, 7) <= traj.length <= res.length * 0.5 + 1e-6
-    table = reference_table(traj)
+    table = reference_table(traj).to_mapping()
     assert table["format"] == "dmeda-reference" and len(table["t"]) == len(table["domega"])
     path = save_reference_json(traj, tmp_path / "ref.json")
     ref = load_reference(path)

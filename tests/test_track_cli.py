@@ -59,8 +59,7 @@ def test_track_unstable_delay_fails_with_exit_1(cli):
 
 
 def _bad_file(tmp_path, name, **changes):
-    table = circle_reference().to_table(np.linspace(0, 2, 5))
-    table = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in table.items()}
+    table = circle_reference().to_table(np.linspace(0, 2, 5)).to_mapping()
     table.update(changes)
     path = tmp_path / name
     path.write_text(json.dumps(table))

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from dmeda_ctrl.models.integrators import rk4_expr
 from dmeda_ctrl.errors import FMUError, FMUInputError
 from dmeda_ctrl.io import atomic_path
 
@@ -94,15 +95,8 @@ def _functions(spec: ModelSpec) -> tuple[ca.Function, ca.Function]:
         out = f(t, x, u, p)
     ev = ca.Function("dmeda_eval", [t, x, u, p], out, ["t", "x", "u", "p"], ["xdot", "y"])
 
-    def rhs(tt, xx):
-        return f(tt, xx, u, p)[0]
-
-    k1 = rhs(t, x)
-    k2 = rhs(t + h / 2, x + h / 2 * k1)
-    k3 = rhs(t + h / 2, x + h / 2 * k2)
-    k4 = rhs(t + h, x + h * k3)
-    step = ca.Function("dmeda_step", [t, x, u, p, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)],
-                       ["t", "x", "u", "p", "h"], ["x_next"])
+    x_next = rk4_expr(lambda xx, tt: f(tt, xx, u, p)[0], x, t, h)
+    step = ca.Function("dmeda_step", [t, x, u, p, h], [x_next], ["t", "x", "u", "p", "h"], ["x_next"])
     return ev, step
 
 

@@ -36,6 +36,10 @@ import numpy as np
 from dmeda_ctrl.errors import FMUInputError, ModelError, SimulationError
 from dmeda_ctrl.options import require_positive
 
+from dmeda_ctrl.models.evaluate import BufferedFunction
+from dmeda_ctrl.models.integrators import rk4_numeric
+from dmeda_ctrl.models.results import SimulationResult, assemble_result
+
 from .adapter import FMUAdapter
 from .reader import open_fmu
 
@@ -87,23 +91,6 @@ def controller_function(loop) -> ca.Function:
                        ["xc", "meas", "t", "p"], ["tau", "xc_dot"])
 
 
-class _FastCall:
-    """Zero-copy evaluation of a CasADi Function on persistent NumPy arrays."""
-
-    def __init__(self, fun: ca.Function):
-        self.args = [np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
-        self.res = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
-        self._buf, self._eval = fun.buffer()
-        for i, a in enumerate(self.args):
-            self._buf.set_arg(i, memoryview(a))
-        for i, r in enumerate(self.res):
-            self._buf.set_res(i, memoryview(r))
-
-    def __call__(self) -> list[np.ndarray]:
-        self._eval()
-        return self.res
-
-
 def _check(handle, names: dict[str, str], need_w: bool, explicit: Mapping[str, str]) -> list[str]:
     required = [names[n] for n in _STATES + _TORQUES] + ([names[n] for n in _W] if need_w else [])
     missing = [n for n in required if n not in handle.variables]
@@ -120,11 +107,7 @@ def _check(handle, names: dict[str, str], need_w: bool, explicit: Mapping[str, s
 
 def _advance_me_zoh(fmu: FMUAdapter, t: float, h: float) -> None:
     x = fmu.read_states().copy()
-    k1 = fmu.derivatives(t, x).copy()
-    k2 = fmu.derivatives(t + 0.5 * h, x + 0.5 * h * k1).copy()
-    k3 = fmu.derivatives(t + 0.5 * h, x + 0.5 * h * k2).copy()
-    k4 = fmu.derivatives(t + h, x + h * k3).copy()
-    fmu.set_continuous(t + h, x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+    fmu.set_continuous(t + h, rk4_numeric(lambda tt, xx: fmu.derivatives(tt, xx).copy(), t, x, h))
     fmu.completed_step()
 
 
@@ -147,12 +130,14 @@ class _StageRHS:
 
 
 def _stage_step(rhs: _StageRHS, t, xs, xc, h):
-    k1 = rhs(t, xs, xc)
-    k2 = rhs(t + 0.5 * h, xs + 0.5 * h * k1[0], xc + 0.5 * h * k1[1])
-    k3 = rhs(t + 0.5 * h, xs + 0.5 * h * k2[0], xc + 0.5 * h * k2[1])
-    k4 = rhs(t + h, xs + h * k3[0], xc + h * k3[1])
-    xs_n = xs + h / 6.0 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-    xc_n = xc + h / 6.0 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    n = xs.size
+
+    def rate(tt: float, xx: np.ndarray) -> np.ndarray:
+        ds, dc = rhs(tt, xx[:n], xx[n:])
+        return np.concatenate([ds, dc])
+
+    xn = rk4_numeric(rate, t, np.concatenate([xs, xc]), h)
+    xs_n, xc_n = xn[:n], xn[n:]
     rhs.fmu.set_continuous(t + h, xs_n)
     rhs.fmu.completed_step()
     return xs_n, xc_n
@@ -229,7 +214,7 @@ def _run(loop, handle, fmu, ctrl_fun, names, start, x0, p, need_w, n_steps, h, c
     meas_buf = fmu.buffer([vr(names[n]) for n in _STATES])
     in_names = _TORQUES + (_W if need_w else ())
     in_buf = fmu.buffer([vr(names[n]) for n in in_names])
-    ctrl = _FastCall(ctrl_fun)
+    ctrl = BufferedFunction(ctrl_fun)
     ctrl.args[3][:] = p
     w_fun = loop.disturbance.profile.function if need_w else None
     states = np.empty((n_steps + 1, loop.n_core))
@@ -284,18 +269,6 @@ def _run(loop, handle, fmu, ctrl_fun, names, start, x0, p, need_w, n_steps, h, c
     return _result(loop, states, taus, p, t0, h, meta)
 
 
-def _result(loop, states, taus, p, t0, h, meta) -> Any:
-    from dmeda_ctrl.models.metrics import tracking_metrics
-    from dmeda_ctrl.models.simulate import SimulationResult
-
-    n = states.shape[0]
-    times = t0 + h * np.arange(n)
-    mapped = loop.outputs.map("cosim_outputs", "serial", n, [2, 3], [])
-    out = mapped(states.T, times.reshape(1, -1), p, np.zeros(2))
-    sig = {name: np.asarray(v, dtype=float).T for name, v in zip(loop.outputs.name_out(), out)}
-    edges = loop.disturbance.profile.edges_until(times[-1])
-    metrics = tracking_metrics(times, states[:, :5], sig["ref"], z2=sig["z2"], xt=sig["xt"],
-                               edges=edges, commands=sig["vc"])
-    return SimulationResult(t=times, states=states, state_names=tuple(loop.state_names[:loop.n_core]),
-                            refs=sig["ref"], commands=sig["vc"], torques=taus, torque_commands=taus,
-                            z2=sig["z2"], xt=sig["xt"], errors=sig["e"], metrics=metrics, meta=meta)
+def _result(loop, states, taus, p, t0, h, meta) -> SimulationResult:
+    times = t0 + h * np.arange(states.shape[0])
+    return assemble_result(loop, times, states, p, meta, torques=taus)

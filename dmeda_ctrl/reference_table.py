@@ -1,0 +1,286 @@
+"""The sampled reference trajectory that planners write and the models read.
+
+A :class:`ReferenceTable` is plain data — sample times and the reference signals — shared by
+the planners (:mod:`dmeda_ctrl.planners.trajectory` produces one from a grid path) and the
+models (:func:`dmeda_ctrl.models.reference.reference_from_table` turns one into a CasADi
+interpolant the closed loop tracks).  Neither package imports the other; both use this type.
+
+The reference vector at time ``t`` has the 7 entries of :data:`REFERENCE_LAYOUT`::
+
+    ref = (x_r, y_r, theta_r, v_r, omega_r, dv_r, domega_r)
+
+File format (JSON, ``format`` and ``version`` optional on reading)::
+
+    {"format": "dmeda-reference", "version": 1,
+     "t": [...], "x": [...], "y": [...], "theta": [...], "v": [...], "omega": [...],
+     "dv": [...], "domega": [...], "meta": {...}}
+
+``t, x, y, theta, v, omega`` are required.  On construction ``theta`` is unwrapped and
+missing ``dv``/``domega`` are computed by finite differences (``numpy.gradient``).
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import ReferenceFileError
+from .io import atomic_write_text, dumps_json, read_text_file
+from .layout import layout
+
+__all__ = [
+    "REFERENCE_LAYOUT",
+    "REFERENCE_NAMES",
+    "REFERENCE_FORMAT",
+    "SERIES_KEYS",
+    "REQUIRED_KEYS",
+    "TABLE_KEYS",
+    "ReferenceTable",
+    "suggest",
+]
+
+#: The reference vector: names, units, meaning.
+REFERENCE_LAYOUT = layout("ref", [
+    ("x_r", "m", "reference x"),
+    ("y_r", "m", "reference y"),
+    ("theta_r", "rad", "reference heading"),
+    ("v_r", "m/s", "reference forward velocity"),
+    ("omega_r", "rad/s", "reference yaw rate"),
+    ("dv_r", "m/s2", "reference forward acceleration"),
+    ("domega_r", "rad/s2", "reference yaw acceleration"),
+])
+#: Names of the 7 entries of the reference vector.
+REFERENCE_NAMES = REFERENCE_LAYOUT.names
+REFERENCE_FORMAT = "dmeda-reference"
+#: Sample series of a table, in reference-vector order after ``t``.
+SERIES_KEYS = ("t", "x", "y", "theta", "v", "omega", "dv", "domega")
+#: Series a file must contain.
+REQUIRED_KEYS = ("t", "x", "y", "theta", "v", "omega")
+#: Accepted top-level keys of a reference file.
+TABLE_KEYS = ("format", "version") + SERIES_KEYS + ("meta",)
+
+
+def suggest(key: str, valid: Sequence[str]) -> str:
+    """``"; did you mean 'x'?"`` for the closest of *valid*, or ``""``.
+
+    Parameters
+    ----------
+    key : str
+        What the user wrote.
+    valid : sequence of str
+        Accepted names.
+
+    Returns
+    -------
+    str
+    """
+    close = difflib.get_close_matches(key, list(valid), n=1)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def _as_series(key: str, values: Any) -> np.ndarray:
+    if isinstance(values, (str, bytes)) or not isinstance(values, (Sequence, np.ndarray)):
+        raise ReferenceFileError(f"reference field {key!r} must be an array of numbers")
+    out = np.empty(len(values))
+    for i, val in enumerate(values):
+        if isinstance(val, bool) or val is None:
+            raise ReferenceFileError(f"reference field {key!r}[{i}] is not a finite number: {val!r}")
+        try:
+            out[i] = float(val)
+        except (TypeError, ValueError):
+            raise ReferenceFileError(f"reference field {key!r}[{i}] is not a number: {val!r}") from None
+        if not math.isfinite(out[i]):
+            raise ReferenceFileError(f"reference field {key!r}[{i}] is not finite: {val!r}")
+    return out
+
+
+def _check_series(series: Mapping[str, np.ndarray]) -> None:
+    n = len(series["t"])
+    for key, arr in series.items():
+        if len(arr) != n:
+            raise ReferenceFileError(f"reference field {key!r} has {len(arr)} samples but 't' has {n}")
+    if n < 2:
+        raise ReferenceFileError(f"a reference needs at least 2 samples, got {n}")
+    bad = np.flatnonzero(np.diff(series["t"]) <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise ReferenceFileError(
+            f"reference time 't' must be strictly increasing: t[{i}] = {series['t'][i]!r} "
+            f"<= t[{i - 1}] = {series['t'][i - 1]!r} (index {i})")
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceTable:
+    """Samples of a reference trajectory (validated on construction).
+
+    Parameters
+    ----------
+    t, x, y, theta, v, omega : array_like
+        Strictly increasing times [s] (at least 2) and the pose/velocity samples of the
+        same length; *theta* is unwrapped.
+    dv, domega : array_like, optional
+        Reference accelerations; finite differences of *v*, *omega* when omitted.
+    meta : mapping, optional
+        Free-form metadata (limits, source path, planner...).
+    name : str
+        Short name of the reference.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+    dv: np.ndarray | None = None
+    domega: np.ndarray | None = None
+    meta: Mapping[str, Any] = field(default_factory=dict)
+    name: str = "table"
+
+    def __post_init__(self) -> None:
+        series = {k: _as_series(k, getattr(self, k)) for k in REQUIRED_KEYS}
+        for key in ("dv", "domega"):
+            if getattr(self, key) is not None:
+                series[key] = _as_series(key, getattr(self, key))
+        _check_series(series)
+        series["theta"] = np.unwrap(series["theta"])
+        series.setdefault("dv", np.gradient(series["v"], series["t"]))
+        series.setdefault("domega", np.gradient(series["omega"], series["t"]))
+        for key, arr in series.items():
+            arr.setflags(write=False)
+            object.__setattr__(self, key, arr)
+        if not isinstance(self.meta, Mapping):
+            raise ReferenceFileError("reference field 'meta' must be an object")
+        object.__setattr__(self, "meta", dict(self.meta))
+
+    @property
+    def t0(self) -> float:
+        """First sample time [s]."""
+        return float(self.t[0])
+
+    @property
+    def duration(self) -> float:
+        """Time span of the samples [s]."""
+        return float(self.t[-1] - self.t[0])
+
+    def values(self) -> np.ndarray:
+        """Samples as an ``(N, 7)`` array in :data:`REFERENCE_LAYOUT` order.
+
+        Returns
+        -------
+        ndarray
+        """
+        return np.column_stack([getattr(self, k) for k in SERIES_KEYS[1:]])
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The series by file key (``t``, ``x``, ... ``domega``).
+
+        Returns
+        -------
+        dict
+        """
+        return {k: getattr(self, k) for k in SERIES_KEYS}
+
+    def to_mapping(self) -> dict[str, Any]:
+        """The table in the file format (a plain dict, JSON-ready).
+
+        Returns
+        -------
+        dict
+        """
+        return {"format": REFERENCE_FORMAT, "version": 1,
+                **{k: v.tolist() for k, v in self.series().items()}, "meta": dict(self.meta)}
+
+    @classmethod
+    def from_mapping(cls, data: Any, where: str = "reference table") -> ReferenceTable:
+        """Validate a mapping in the file format and build the table.
+
+        Parameters
+        ----------
+        data : mapping
+            Parsed JSON object.
+        where : str
+            Where the data came from (prefix of error messages).
+
+        Returns
+        -------
+        ReferenceTable
+
+        Raises
+        ------
+        ReferenceFileError
+            Unknown or missing fields, wrong format/version, bad samples.
+        """
+        if not isinstance(data, Mapping):
+            raise ReferenceFileError(f"{where}: top level must be a JSON object")
+        for key in data:
+            if key not in TABLE_KEYS:
+                raise ReferenceFileError(f"{where}: unknown field {key!r}{suggest(str(key), TABLE_KEYS)} "
+                                         f"valid fields: {', '.join(TABLE_KEYS)}")
+        missing = [k for k in REQUIRED_KEYS if k not in data]
+        if missing:
+            raise ReferenceFileError(f"{where}: missing field(s) {', '.join(map(repr, missing))}")
+        if "format" in data and data["format"] != REFERENCE_FORMAT:
+            raise ReferenceFileError(f"{where}: field 'format' must be {REFERENCE_FORMAT!r}, "
+                                     f"got {data['format']!r}")
+        if "version" in data and data["version"] != 1:
+            raise ReferenceFileError(f"{where}: unsupported version {data['version']!r} (expected 1)")
+        meta = data.get("meta")
+        if meta is not None and not isinstance(meta, Mapping):
+            raise ReferenceFileError(f"{where}: field 'meta' must be an object")
+        try:
+            return cls(*(data[k] for k in REQUIRED_KEYS), dv=data.get("dv"), domega=data.get("domega"),
+                       meta=meta or {}, name=str((meta or {}).get("name", "table")))
+        except ReferenceFileError as exc:
+            raise ReferenceFileError(f"{where}: {exc}") from exc
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> ReferenceTable:
+        """Read and validate a reference JSON file.
+
+        Parameters
+        ----------
+        path : path-like
+            The file.
+
+        Returns
+        -------
+        ReferenceTable
+            Named after the file's stem unless its ``meta`` has a ``name``.
+        """
+        path = Path(path)
+        text = read_text_file(path, "reference file", error=ReferenceFileError)
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ReferenceFileError(f"reference file {str(path)!r} is not valid JSON: {exc.msg} "
+                                     f"at line {exc.lineno}") from exc
+        except RecursionError as exc:
+            raise ReferenceFileError(f"reference file {str(path)!r} is not valid JSON: "
+                                     "nested too deeply") from exc
+        table = cls.from_mapping(data, where=f"reference file {str(path)!r}")
+        if table.name == "table":
+            object.__setattr__(table, "name", path.stem)
+        return table
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the table as a reference JSON file, atomically.
+
+        Parameters
+        ----------
+        path : path-like
+            Target file.
+
+        Returns
+        -------
+        Path
+        """
+        return atomic_write_text(path, dumps_json(self.to_mapping()) + "\n")

@@ -1,0 +1,77 @@
+"""Zero-copy evaluation of CasADi Functions on NumPy buffers.
+
+Calling a ``casadi.Function`` with NumPy arguments converts every argument and result to
+``DM`` — microseconds per call, which dominates hot loops (simulation chunks, the
+co-simulation master's controller calls).  :func:`call_into` and :class:`BufferedFunction`
+instead hand CasADi memory views of contiguous ``float64`` arrays through
+``Function.buffer()``: no conversion, no allocation.
+
+Arrays are read and written as column-major nonzeros: a dense ``(n, m)`` CasADi matrix is a
+C-contiguous NumPy array of shape ``(m, n)`` (or any contiguous array of ``n·m`` doubles).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["call_into", "BufferedFunction"]
+
+
+def call_into(fun: ca.Function, args: Sequence[np.ndarray], results: Sequence[np.ndarray]) -> None:
+    """Evaluate *fun* reading *args* and writing *results* in place.
+
+    Parameters
+    ----------
+    fun : casadi.Function
+        The Function.
+    args, results : sequence of ndarray
+        Contiguous ``float64`` arrays with ``fun.nnz_in(i)`` / ``fun.nnz_out(i)`` entries.
+    """
+    buf, evaluate = fun.buffer()
+    for i, a in enumerate(args):
+        buf.set_arg(i, memoryview(a))
+    for i, r in enumerate(results):
+        buf.set_res(i, memoryview(r))
+    evaluate()
+
+
+class BufferedFunction:
+    """A CasADi Function bound once to persistent argument and result arrays.
+
+    Write the inputs into :attr:`args` (in place), call the object, read :attr:`res`.
+
+    Parameters
+    ----------
+    fun : casadi.Function
+        The Function.
+
+    Attributes
+    ----------
+    args : list of ndarray
+        One flat array per input (``fun.nnz_in(i)`` entries).
+    res : list of ndarray
+        One flat array per output.
+    """
+
+    def __init__(self, fun: ca.Function) -> None:
+        self.function = fun
+        self.args = [np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
+        self.res = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
+        self._buf, self._eval = fun.buffer()
+        for i, a in enumerate(self.args):
+            self._buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.res):
+            self._buf.set_res(i, memoryview(r))
+
+    def __call__(self) -> list[np.ndarray]:
+        """Evaluate on the current :attr:`args`; returns :attr:`res`.
+
+        Returns
+        -------
+        list of ndarray
+        """
+        self._eval()
+        return self.res
