@@ -21,13 +21,18 @@ from __future__ import annotations
 
 from dmeda_ctrl._lazy import lazy_exports
 
-
 _EXPORTS = {
-    "linearise_along": "linearise", "LinearisationResult": "linearise",
-    "kinematic_error_model": "error_models", "tracking_error_model": "error_models",
-    "StabilityResult": "stability", "lyapunov_check": "stability",
-    "loop_analysis": "loops", "LoopAnalysis": "loops",
-    "analyse_observer": "observer", "observer_sweep": "observer", "recommend_bandwidth": "observer",
+    "linearise_along": "linearise",
+    "LinearisationResult": "linearise",
+    "kinematic_error_model": "error_models",
+    "tracking_error_model": "error_models",
+    "StabilityResult": "stability",
+    "lyapunov_check": "stability",
+    "loop_analysis": "loops",
+    "LoopAnalysis": "loops",
+    "analyse_observer": "observer",
+    "observer_sweep": "observer",
+    "recommend_bandwidth": "observer",
     "ObserverAnalysis": "observer",
     "write_report": "report",
 }

@@ -82,8 +82,9 @@ def _error_rate_function(errors: ca.Function) -> ca.Function:
     return ca.Function("error_rate", [q, ref, qdot], [edot], ["q", "ref", "qdot"], ["edot"])
 
 
-def kinematic_error_function(gains: KinematicGains | None = None, v_ref: float = 0.5,
-                             omega_ref: float = 0.0, heading: float = 0.0) -> ca.Function:
+def kinematic_error_function(
+    gains: KinematicGains | None = None, v_ref: float = 0.5, omega_ref: float = 0.0, heading: float = 0.0
+) -> ca.Function:
     """Nonlinear kinematic-loop error dynamics ``kinematic_error(e[3], dV[2]) -> edot[3]``.
 
     The robot moves with V = V_c(q, ref) + dV, V_c the Kanayama law of
@@ -102,8 +103,9 @@ def kinematic_error_function(gains: KinematicGains | None = None, v_ref: float =
     return ca.Function("kinematic_error", [e, dv], [edot], ["e", "dV"], ["edot"])
 
 
-def kinematic_error_model(gains: KinematicGains | None = None, v_ref: float = 0.5,
-                          omega_ref: float = 0.0, heading: float = 0.0) -> LinearisationResult:
+def kinematic_error_model(
+    gains: KinematicGains | None = None, v_ref: float = 0.5, omega_ref: float = 0.0, heading: float = 0.0
+) -> LinearisationResult:
     """LTI kinematic-loop error model at e = 0 (inputs: velocity-tracking errors dV).
 
     Parameters
@@ -116,8 +118,14 @@ def kinematic_error_model(gains: KinematicGains | None = None, v_ref: float = 0.
         Reference heading θ_r (the model does not depend on it; kept for checks).
     """
     f = kinematic_error_function(gains, v_ref, omega_ref, heading)
-    return linearise(f, {"e": np.zeros(3), "dV": np.zeros(2)}, states="e", inputs=("dV",),
-                     state_names=ERROR_STATE_NAMES, input_names=("dv", "domega"))
+    return linearise(
+        f,
+        {"e": np.zeros(3), "dV": np.zeros(2)},
+        states="e",
+        inputs=("dV",),
+        state_names=ERROR_STATE_NAMES,
+        input_names=("dv", "domega"),
+    )
 
 
 def straight_line_kinematic_poles(gains: KinematicGains, v_ref: float) -> np.ndarray:
@@ -155,9 +163,15 @@ class ErrorLoop:
     state_names: tuple[str, ...] = TRACKING_STATE_NAMES
 
 
-def tracking_error_loop(config: Config | None = None, v_ref: float = 0.5, omega_ref: float = 0.0,
-                        heading: float = 0.0, eso: ESOGains | None = None,
-                        controller: str = "dme-da", outer_loop: bool = True) -> ErrorLoop:
+def tracking_error_loop(
+    config: Config | None = None,
+    v_ref: float = 0.5,
+    omega_ref: float = 0.0,
+    heading: float = 0.0,
+    eso: ESOGains | None = None,
+    controller: str = "dme-da",
+    outer_loop: bool = True,
+) -> ErrorLoop:
     """Assemble plant + Kanayama law + velocity controller + ESO in error coordinates.
 
     The ESO is fed the nominal control acceleration M̄⁻¹B̄τ of the commanded torque and
@@ -179,8 +193,10 @@ def tracking_error_loop(config: Config | None = None, v_ref: float = 0.5, omega_
     kin = kinematic_model(config.kinematic)
     ctrl = get_velocity_controller(controller, config)
     if ctrl.n_states:
-        raise AnalysisError(f"controller {controller!r} has internal states; the error model "
-                            "supports static velocity controllers (dme-da)")
+        raise AnalysisError(
+            f"controller {controller!r} has internal states; the error model "
+            "supports static velocity controllers (dme-da)"
+        )
     obs = eso_model(gains)
     plant = plant_model(config.robot)
     p = ca.DM(plant.p0)
@@ -206,22 +222,40 @@ def tracking_error_loop(config: Config | None = None, v_ref: float = 0.5, omega_
         return ca.vertcat(edot, xdot_plant[3:5], zdot)
 
     f = ca.Function("tracking_error", [x, w], [rhs(tau_c)], ["x", "w"], ["xdot"])
-    open_f = ca.Function("tracking_error_open", [x, tau_p, w], [rhs(tau_p), tau_c],
-                         ["x", "tau_p", "w"], ["xdot", "tau_c"])
+    open_f = ca.Function(
+        "tracking_error_open", [x, tau_p, w], [rhs(tau_p), tau_c], ["x", "tau_p", "w"], ["xdot", "tau_c"]
+    )
     acc = plant.control_acc
     tau0 = ca.SX.sym("tau", 2)
-    macc = np.asarray(ca.densify(ca.Function("m", [tau0], [ca.jacobian(acc(tau0, p), tau0)])(ca.DM.zeros(2))),
-                      dtype=float)
-    xt = np.asarray(plant.disturbance(ca.vertcat(0.0, 0.0, heading, v_ref, omega_ref), p, ca.DM.zeros(5)),
-                    dtype=float).ravel()
+    macc = np.asarray(
+        ca.densify(ca.Function("m", [tau0], [ca.jacobian(acc(tau0, p), tau0)])(ca.DM.zeros(2))), dtype=float
+    )
+    xt = np.asarray(
+        plant.disturbance(ca.vertcat(0.0, 0.0, heading, v_ref, omega_ref), p, ca.DM.zeros(5)), dtype=float
+    ).ravel()
     x0 = np.array([0.0, 0.0, 0.0, v_ref, omega_ref, v_ref, omega_ref, xt[0], xt[1]])
-    return ErrorLoop(f=f, x0=x0, config=config, v_ref=v_ref, omega_ref=omega_ref, heading=heading,
-                     open_f=open_f, input_matrix=macc, outer_loop=outer_loop)
+    return ErrorLoop(
+        f=f,
+        x0=x0,
+        config=config,
+        v_ref=v_ref,
+        omega_ref=omega_ref,
+        heading=heading,
+        open_f=open_f,
+        input_matrix=macc,
+        outer_loop=outer_loop,
+    )
 
 
-def tracking_error_model(config: Config | None = None, v_ref: float = 0.5, omega_ref: float = 0.0,
-                         heading: float = 0.0, eso: ESOGains | None = None,
-                         controller: str = "dme-da", check_equilibrium: bool = True) -> LinearisationResult:
+def tracking_error_model(
+    config: Config | None = None,
+    v_ref: float = 0.5,
+    omega_ref: float = 0.0,
+    heading: float = 0.0,
+    eso: ESOGains | None = None,
+    controller: str = "dme-da",
+    check_equilibrium: bool = True,
+) -> LinearisationResult:
     """LTI model of the full tracking loop (errors, velocities, ESO) at its steady state.
 
     Inputs are the exogenous disturbance inputs ``w`` of the plant (generalised forces
@@ -236,11 +270,19 @@ def tracking_error_model(config: Config | None = None, v_ref: float = 0.5, omega
     from dmeda_ctrl.models.plant import DISTURBANCE_INPUT_NAMES
 
     loop = tracking_error_loop(config, v_ref, omega_ref, heading, eso, controller)
-    lin = linearise(loop.f, {"x": loop.x0, "w": np.zeros(5)}, states="x", inputs=("w",),
-                    state_names=TRACKING_STATE_NAMES, input_names=DISTURBANCE_INPUT_NAMES)
+    lin = linearise(
+        loop.f,
+        {"x": loop.x0, "w": np.zeros(5)},
+        states="x",
+        inputs=("w",),
+        state_names=TRACKING_STATE_NAMES,
+        input_names=DISTURBANCE_INPUT_NAMES,
+    )
     if check_equilibrium and np.abs(lin.residual).max() > 1e-8:
-        raise AnalysisError(f"the steady state of the tracking loop is not an equilibrium "
-                            f"(max |xdot| = {np.abs(lin.residual).max():.3g})")
+        raise AnalysisError(
+            f"the steady state of the tracking loop is not an equilibrium "
+            f"(max |xdot| = {np.abs(lin.residual).max():.3g})"
+        )
     return lin
 
 

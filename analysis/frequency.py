@@ -107,8 +107,12 @@ def _new(figsize=(8.0, 5.0), rows=1, cols=1, **kw):
     return fig, axes
 
 
-def bode_figure(systems: Mapping[str, Any], omega: Sequence[float] | None = None, title: str = "Bode diagram",
-                margins: Mapping[str, Mapping[str, float]] | None = None) -> Figure:
+def bode_figure(
+    systems: Mapping[str, Any],
+    omega: Sequence[float] | None = None,
+    title: str = "Bode diagram",
+    margins: Mapping[str, Mapping[str, float]] | None = None,
+) -> Figure:
     """Bode magnitude/phase of several SISO systems (``label -> system``).
 
     ``margins`` (``label -> {"gain_crossover_rad_s", "phase_margin_deg"}``) marks the
@@ -117,7 +121,7 @@ def bode_figure(systems: Mapping[str, Any], omega: Sequence[float] | None = None
     fig, ax = _new((8.0, 6.0), 2, 1, sharex=True)
     for k, (label, sys) in enumerate(systems.items()):
         fr = frequency_response(sys, omega)
-        line, = ax[0, 0].semilogx(fr.omega, fr.magnitude_db, label=label)
+        (line,) = ax[0, 0].semilogx(fr.omega, fr.magnitude_db, label=label)
         phase = fr.phase_deg
         phase = phase - 360.0 * np.floor(phase[-1] / 360.0 + 1.0)  # high-frequency phase in [−360, 0)
         ax[1, 0].semilogx(fr.omega, phase, color=line.get_color())
@@ -126,9 +130,14 @@ def bode_figure(systems: Mapping[str, Any], omega: Sequence[float] | None = None
             wc = m["gain_crossover_rad_s"]
             ax[0, 0].axvline(wc, color=line.get_color(), ls=":", lw=1)
             ax[1, 0].axvline(wc, color=line.get_color(), ls=":", lw=1)
-            ax[1, 0].annotate(f"PM {m['phase_margin_deg']:.1f}° @ {wc:.3g} rad/s", (wc, -180 + m["phase_margin_deg"]),
-                              textcoords="offset points", xytext=(5, 5 + 11 * k), fontsize=8,
-                              color=line.get_color())
+            ax[1, 0].annotate(
+                f"PM {m['phase_margin_deg']:.1f}° @ {wc:.3g} rad/s",
+                (wc, -180 + m["phase_margin_deg"]),
+                textcoords="offset points",
+                xytext=(5, 5 + 11 * k),
+                fontsize=8,
+                color=line.get_color(),
+            )
     ax[0, 0].axhline(0.0, color="k", lw=0.6)
     ax[1, 0].axhline(-180.0, color="k", lw=0.6)
     ax[0, 0].set_ylabel("magnitude [dB]")
@@ -141,8 +150,12 @@ def bode_figure(systems: Mapping[str, Any], omega: Sequence[float] | None = None
     return fig
 
 
-def nyquist_figure(systems: Mapping[str, Any], omega: Sequence[float] | None = None,
-                   title: str = "Nyquist diagram", radius: float = 4.0) -> Figure:
+def nyquist_figure(
+    systems: Mapping[str, Any],
+    omega: Sequence[float] | None = None,
+    title: str = "Nyquist diagram",
+    radius: float = 4.0,
+) -> Figure:
     """Nyquist curves L(jω), ω ∈ ±grid, zoomed to |L| ≤ *radius* around the critical point −1.
 
     Loops with integrators leave the window at low frequency (|L| → ∞); the part that
@@ -157,7 +170,7 @@ def nyquist_figure(systems: Mapping[str, Any], omega: Sequence[float] | None = N
         fr = frequency_response(sys, omega if omega is not None else default_grid(1e-3, 1e5, 4000))
         g = fr.response.copy()
         g[np.abs(g) > radius] = np.nan
-        line, = ax.plot(g.real, g.imag, label=label)
+        (line,) = ax.plot(g.real, g.imag, label=label)
         ax.plot(g.real, -g.imag, color=line.get_color(), ls="--", lw=0.8)
         dist = np.nanmin(np.abs(fr.response + 1.0))
         ax.plot(-1 + dist * np.cos(th), dist * np.sin(th), color=line.get_color(), ls=":", lw=0.8)
@@ -173,8 +186,11 @@ def nyquist_figure(systems: Mapping[str, Any], omega: Sequence[float] | None = N
     return fig
 
 
-def pole_map_figure(groups: Mapping[str, Sequence[complex]], title: str = "Pole map",
-                    zeros: Mapping[str, Sequence[complex]] | None = None) -> Figure:
+def pole_map_figure(
+    groups: Mapping[str, Sequence[complex]],
+    title: str = "Pole map",
+    zeros: Mapping[str, Sequence[complex]] | None = None,
+) -> Figure:
     """Poles (×) and zeros (○) in the complex plane, real axis symmetric-log scaled.
 
     The closed loop spans −0.2 … −400 rad/s, so a linear axis would hide the slow poles
@@ -202,15 +218,18 @@ def pole_map_figure(groups: Mapping[str, Sequence[complex]], title: str = "Pole 
     return fig
 
 
-def sensitivity_figure(loops: Mapping[str, tuple[Any, Any]], omega: Sequence[float] | None = None,
-                       title: str = "Sensitivity S and complementary sensitivity T") -> Figure:
+def sensitivity_figure(
+    loops: Mapping[str, tuple[Any, Any]],
+    omega: Sequence[float] | None = None,
+    title: str = "Sensitivity S and complementary sensitivity T",
+) -> Figure:
     """|S(jω)| and |T(jω)| for each channel (``label -> (S, T)``), with the Ms peak marked."""
     fig, axes = _new((8.0, 4.8))
     ax = axes[0, 0]
     for label, (S, T) in loops.items():
         fs = frequency_response(S, omega)
         ft = frequency_response(T, omega)
-        line, = ax.semilogx(fs.omega, fs.magnitude_db, label=f"|S| {label}")
+        (line,) = ax.semilogx(fs.omega, fs.magnitude_db, label=f"|S| {label}")
         ax.semilogx(ft.omega, ft.magnitude_db, color=line.get_color(), ls="--", label=f"|T| {label}")
     ax.axhline(-3.0, color="0.5", lw=0.8, ls=":")
     ax.axhline(0.0, color="k", lw=0.6)
@@ -223,10 +242,15 @@ def sensitivity_figure(loops: Mapping[str, tuple[Any, Any]], omega: Sequence[flo
     return fig
 
 
-def sweep_figure(x: Sequence[float], curves: Mapping[str, Mapping[str, Sequence[float]]],
-                 marks: Mapping[str, Mapping[str, float]] | None = None,
-                 xlabel: str = "ESO bandwidth ω_o [rad/s]", title: str = "Observer gain study",
-                 linear_panels: Sequence[str] = (), floor: Mapping[str, float] | None = None) -> Figure:
+def sweep_figure(
+    x: Sequence[float],
+    curves: Mapping[str, Mapping[str, Sequence[float]]],
+    marks: Mapping[str, Mapping[str, float]] | None = None,
+    xlabel: str = "ESO bandwidth ω_o [rad/s]",
+    title: str = "Observer gain study",
+    linear_panels: Sequence[str] = (),
+    floor: Mapping[str, float] | None = None,
+) -> Figure:
     """Grid of panels: ``curves = {panel title: {label: y values}}`` over *x* (log x).
 
     Panels are log-log except those in ``linear_panels`` (linear y, e.g. damping ratios

@@ -89,28 +89,50 @@ class LinearisationResult:
         """The model as a :class:`control.StateSpace` with named states, inputs, outputs."""
         import control
 
-        return control.ss(self.A, self.B, self.C, self.D, states=list(self.state_names),
-                          inputs=list(self.input_names), outputs=list(self.output_names),
-                          name=self.function_name or None)
+        return control.ss(
+            self.A,
+            self.B,
+            self.C,
+            self.D,
+            states=list(self.state_names),
+            inputs=list(self.input_names),
+            outputs=list(self.output_names),
+            name=self.function_name or None,
+        )
 
-    def submodel(self, inputs: Sequence[str] | None = None,
-                 outputs: Sequence[str] | None = None) -> "LinearisationResult":
+    def submodel(
+        self, inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None
+    ) -> LinearisationResult:
         """Keep only the named inputs / outputs (states are kept)."""
         iin = _indices(self.input_names, inputs, "input")
         iout = _indices(self.output_names, outputs, "output")
         return LinearisationResult(
-            A=self.A, B=_freeze(self.B[:, iin]), C=_freeze(self.C[iout, :]),
-            D=_freeze(self.D[np.ix_(iout, iin)]), point=self.point, state_names=self.state_names,
+            A=self.A,
+            B=_freeze(self.B[:, iin]),
+            C=_freeze(self.C[iout, :]),
+            D=_freeze(self.D[np.ix_(iout, iin)]),
+            point=self.point,
+            state_names=self.state_names,
             input_names=tuple(self.input_names[i] for i in iin),
             output_names=tuple(self.output_names[i] for i in iout),
-            function_name=self.function_name, residual=self.residual)
+            function_name=self.function_name,
+            residual=self.residual,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-dict form (for JSON)."""
-        return {"function": self.function_name, "A": self.A, "B": self.B, "C": self.C, "D": self.D,
-                "states": list(self.state_names), "inputs": list(self.input_names),
-                "outputs": list(self.output_names), "eigenvalues": self.eigenvalues,
-                "point": {k: v for k, v in self.point.items()}}
+        return {
+            "function": self.function_name,
+            "A": self.A,
+            "B": self.B,
+            "C": self.C,
+            "D": self.D,
+            "states": list(self.state_names),
+            "inputs": list(self.input_names),
+            "outputs": list(self.output_names),
+            "eigenvalues": self.eigenvalues,
+            "point": dict(self.point.items()),
+        }
 
 
 def _indices(names: Sequence[str], wanted: Sequence[str] | None, kind: str) -> list[int]:
@@ -180,8 +202,9 @@ def _numeric_point(function: ca.Function, point: Mapping[str, Any]) -> dict[str,
     names = _io_names(function, "in")
     unknown = [k for k in point if k not in names]
     if unknown:
-        raise AnalysisError(f"{function.name()}: unknown input(s) {unknown} in the operating point; "
-                            f"inputs are {names}")
+        raise AnalysisError(
+            f"{function.name()}: unknown input(s) {unknown} in the operating point; inputs are {names}"
+        )
     missing = [k for k in names if k not in point]
     if missing:
         raise AnalysisError(f"{function.name()}: operating point misses input(s) {missing}")
@@ -189,8 +212,9 @@ def _numeric_point(function: ca.Function, point: Mapping[str, Any]) -> dict[str,
     for i, name in enumerate(names):
         val = np.asarray(point[name], dtype=float).ravel()
         if val.size != function.numel_in(i):
-            raise AnalysisError(f"{function.name()}: input {name!r} needs {function.numel_in(i)} "
-                                f"values, got {val.size}")
+            raise AnalysisError(
+                f"{function.name()}: input {name!r} needs {function.numel_in(i)} values, got {val.size}"
+            )
         if not np.all(np.isfinite(val)):
             raise AnalysisError(f"{function.name()}: input {name!r} of the operating point is not finite")
         out[name] = _freeze(val)
@@ -206,8 +230,13 @@ def _resolve_output(function: ca.Function, derivative: str | None) -> str:
     return derivative
 
 
-def _jacobian_function(function: ca.Function, states: str, inputs: Sequence[str],
-                       derivative: str, outputs: str | ca.Function | None) -> ca.Function:
+def _jacobian_function(
+    function: ca.Function,
+    states: str,
+    inputs: Sequence[str],
+    derivative: str,
+    outputs: str | ca.Function | None,
+) -> ca.Function:
     names = _io_names(function, "in")
     syms = {n: ca.MX.sym(n, function.size_in(i)) for i, n in enumerate(names)}
     res = function.call(syms)
@@ -220,21 +249,30 @@ def _jacobian_function(function: ca.Function, states: str, inputs: Sequence[str]
         out_in = _io_names(outputs, "in")
         missing = [n for n in out_in if n not in syms]
         if missing:
-            raise AnalysisError(f"output Function {outputs.name()!r} needs inputs {missing} "
-                                f"that {function.name()!r} does not have")
+            raise AnalysisError(
+                f"output Function {outputs.name()!r} needs inputs {missing} "
+                f"that {function.name()!r} does not have"
+            )
         y = ca.vec(ca.vertcat(*[ca.vec(v) for v in outputs.call({n: syms[n] for n in out_in}).values()]))
     else:
         y = ca.vec(res[_resolve_output(function, outputs)])
     jac = [ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(y, x), ca.jacobian(y, u), xdot]
-    return ca.Function(f"{function.name()}_jacobians", [syms[n] for n in names], jac, names,
-                       ["A", "B", "C", "D", "f"])
+    return ca.Function(
+        f"{function.name()}_jacobians", [syms[n] for n in names], jac, names, ["A", "B", "C", "D", "f"]
+    )
 
 
-def linearise(function: ca.Function, point: Mapping[str, Any], states: str = "x",
-              inputs: Sequence[str] | str = ("u",), outputs: str | ca.Function | None = None,
-              derivative: str | None = None, state_names: Sequence[str] | None = None,
-              input_names: Sequence[str] | None = None,
-              output_names: Sequence[str] | None = None) -> LinearisationResult:
+def linearise(
+    function: ca.Function,
+    point: Mapping[str, Any],
+    states: str = "x",
+    inputs: Sequence[str] | str = ("u",),
+    outputs: str | ca.Function | None = None,
+    derivative: str | None = None,
+    state_names: Sequence[str] | None = None,
+    input_names: Sequence[str] | None = None,
+    output_names: Sequence[str] | None = None,
+) -> LinearisationResult:
     """Linearise ``ẋ = f(x, u, ...)`` given as a named CasADi Function at *point*.
 
     Parameters
@@ -282,8 +320,9 @@ def linearise(function: ca.Function, point: Mapping[str, Any], states: str = "x"
     num = _numeric_point(function, point)
     jac = _jacobian_function(function, states, inputs, derivative, outputs)
     vals = jac.call({k: ca.DM(v) for k, v in num.items()})
-    A, B, C, D = (np.asarray(ca.densify(vals[k]), dtype=float).reshape(ca.densify(vals[k]).shape)
-                  for k in "ABCD")
+    A, B, C, D = (
+        np.asarray(ca.densify(vals[k]), dtype=float).reshape(ca.densify(vals[k]).shape) for k in "ABCD"
+    )
     nu = B.shape[1]
     ny = C.shape[0]
     in_sizes = [function.numel_in(names.index(n)) for n in inputs]
@@ -294,14 +333,23 @@ def linearise(function: ca.Function, point: Mapping[str, Any], states: str = "x"
         oname = sn if outputs is None else _signal_names(None, "y", ny, "output")
     else:
         oname = _signal_names(output_names, "y", ny, "output")
-    return LinearisationResult(A=_freeze(A), B=_freeze(B), C=_freeze(C), D=_freeze(D), point=num,
-                               state_names=sn, input_names=iname, output_names=oname,
-                               function_name=function.name(),
-                               residual=_freeze(np.asarray(vals["f"], dtype=float).ravel()))
+    return LinearisationResult(
+        A=_freeze(A),
+        B=_freeze(B),
+        C=_freeze(C),
+        D=_freeze(D),
+        point=num,
+        state_names=sn,
+        input_names=iname,
+        output_names=oname,
+        function_name=function.name(),
+        residual=_freeze(np.asarray(vals["f"], dtype=float).ravel()),
+    )
 
 
-def linearise_along(function: ca.Function, t: Sequence[float],
-                    point_at: Callable[[float], Mapping[str, Any]], **kwargs: Any) -> TimeVaryingLinearisation:
+def linearise_along(
+    function: ca.Function, t: Sequence[float], point_at: Callable[[float], Mapping[str, Any]], **kwargs: Any
+) -> TimeVaryingLinearisation:
     """Linearise *function* at ``point_at(t_k)`` for every sample time ``t_k``.
 
     Parameters
@@ -324,9 +372,14 @@ def linearise_along(function: ca.Function, t: Sequence[float],
     return TimeVaryingLinearisation(t=_freeze(times), models=models)
 
 
-def finite_difference_jacobians(function: ca.Function, point: Mapping[str, Any], states: str = "x",
-                                inputs: Sequence[str] | str = ("u",), derivative: str | None = None,
-                                step: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+def finite_difference_jacobians(
+    function: ca.Function,
+    point: Mapping[str, Any],
+    states: str = "x",
+    inputs: Sequence[str] | str = ("u",),
+    derivative: str | None = None,
+    step: float = 1e-6,
+) -> tuple[np.ndarray, np.ndarray]:
     """Central finite-difference A and B of *function* at *point* (independent check).
 
     Returns
@@ -338,8 +391,9 @@ def finite_difference_jacobians(function: ca.Function, point: Mapping[str, Any],
     derivative = _resolve_output(function, derivative)
 
     def f(values: dict[str, np.ndarray]) -> np.ndarray:
-        return np.asarray(function.call({k: ca.DM(v) for k, v in values.items()})[derivative],
-                          dtype=float).ravel()
+        return np.asarray(
+            function.call({k: ca.DM(v) for k, v in values.items()})[derivative], dtype=float
+        ).ravel()
 
     def jac(name: str) -> np.ndarray:
         base = num[name]
@@ -359,8 +413,9 @@ def finite_difference_jacobians(function: ca.Function, point: Mapping[str, Any],
     return A, B
 
 
-def function_jacobians(function: ca.Function, point: Mapping[str, Any], output: str,
-                       wrt: Sequence[str]) -> dict[str, np.ndarray]:
+def function_jacobians(
+    function: ca.Function, point: Mapping[str, Any], output: str, wrt: Sequence[str]
+) -> dict[str, np.ndarray]:
     """Exact Jacobians of one output of *function* with respect to several inputs.
 
     Parameters

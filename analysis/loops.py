@@ -35,8 +35,14 @@ from .frequency import evaluate
 from .linearise import linearise
 from .stability import StabilityResult, stability
 
-__all__ = ["ChannelLoop", "LoopAnalysis", "loop_analysis", "analytic_velocity_loop", "peak_gain",
-           "delay_margin"]
+__all__ = [
+    "ChannelLoop",
+    "LoopAnalysis",
+    "loop_analysis",
+    "analytic_velocity_loop",
+    "peak_gain",
+    "delay_margin",
+]
 
 #: Frequencies below this [rad/s] count as static gain in the margin computation: the
 #: ESO's integral action makes L ~ K/s² at low frequency (phase → −180° as ω → 0), which
@@ -61,11 +67,14 @@ def peak_gain(sys, omega: np.ndarray) -> tuple[float, float]:
     k = int(np.argmax(mag))
     lo, hi = omega[max(k - 1, 0)], omega[min(k + 1, omega.size - 1)]
     if hi > lo:
-        res = minimize_scalar(lambda lw: -abs(evaluate(sys, np.array([10 ** lw]))[0]),
-                              bounds=(math.log10(lo), math.log10(hi)), method="bounded",
-                              options={"xatol": 1e-10})
+        res = minimize_scalar(
+            lambda lw: -abs(evaluate(sys, np.array([10**lw]))[0]),
+            bounds=(math.log10(lo), math.log10(hi)),
+            method="bounded",
+            options={"xatol": 1e-10},
+        )
         if -res.fun > mag[k]:
-            return float(-res.fun), float(10 ** res.x)
+            return float(-res.fun), float(10**res.x)
     return float(mag[k]), float(omega[k])
 
 
@@ -105,9 +114,9 @@ def _reduce(sys, tol: float = 1e-9):
         r = int(np.sum(s > tol * max(s.max(initial=0.0), 1.0)))
         return U[:, :r]
 
-    Vc = krylov_basis(A, B)                       # controllable subspace
+    Vc = krylov_basis(A, B)  # controllable subspace
     Ac, Bc, Cc = Vc.T @ A @ Vc, Vc.T @ B, C @ Vc
-    Vo = krylov_basis(Ac.T, Cc.T)                 # observable part of it
+    Vo = krylov_basis(Ac.T, Cc.T)  # observable part of it
     Ar, Br, Cr = Vo.T @ Ac @ Vo, Vo.T @ Bc, Cc @ Vo
     return control.ss(Ar, Br, Cr, D, inputs=sys.input_labels, outputs=sys.output_labels, name=sys.name)
 
@@ -179,15 +188,23 @@ class ChannelLoop:
     def to_dict(self) -> dict[str, Any]:
         """Numbers of this loop (no transfer functions)."""
         gm = self.gain_margin
-        return {"channel": self.channel, "gain_margin": gm,
-                "gain_margin_db": 20 * math.log10(gm) if np.isfinite(gm) and gm > 0 else None,
-                "phase_margin_deg": self.phase_margin_deg, "stability_margin": self.stability_margin,
-                "gain_crossover_rad_s": self.gain_crossover_rad_s,
-                "phase_crossover_rad_s": self.phase_crossover_rad_s,
-                "delay_margin_s": self.delay_margin_s, "Ms": self.Ms, "Ms_frequency_rad_s": self.Ms_frequency,
-                "Mt": self.Mt, "Mt_frequency_rad_s": self.Mt_frequency,
-                "sensitivity_bandwidth_rad_s": self.sensitivity_bandwidth_rad_s,
-                "bandwidth_rad_s": self.bandwidth_rad_s, "open_loop_rhp_poles": self.open_loop_rhp_poles}
+        return {
+            "channel": self.channel,
+            "gain_margin": gm,
+            "gain_margin_db": 20 * math.log10(gm) if np.isfinite(gm) and gm > 0 else None,
+            "phase_margin_deg": self.phase_margin_deg,
+            "stability_margin": self.stability_margin,
+            "gain_crossover_rad_s": self.gain_crossover_rad_s,
+            "phase_crossover_rad_s": self.phase_crossover_rad_s,
+            "delay_margin_s": self.delay_margin_s,
+            "Ms": self.Ms,
+            "Ms_frequency_rad_s": self.Ms_frequency,
+            "Mt": self.Mt,
+            "Mt_frequency_rad_s": self.Mt_frequency,
+            "sensitivity_bandwidth_rad_s": self.sensitivity_bandwidth_rad_s,
+            "bandwidth_rad_s": self.bandwidth_rad_s,
+            "open_loop_rhp_poles": self.open_loop_rhp_poles,
+        }
 
 
 @dataclass(frozen=True)
@@ -233,13 +250,23 @@ class LoopAnalysis:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form used by ``dmeda analyse loop``."""
-        return {"stable": self.stable, "verdict": self.closed_loop.verdict,
-                "closed_loop_poles": [[float(p.real), float(p.imag)] for p in self.closed_loop.eigenvalues],
-                "coordinates": self.coordinates, "outer_loop": self.outer_loop,
-                "eso": {"beta1": self.eso.beta1, "beta2": self.eso.beta2, "alpha": self.eso.alpha,
-                        "delta": self.eso.delta},
-                "v_ref": self.v_ref, "omega_ref": self.omega_ref,
-                "channels": {c.channel: c.to_dict() for c in self.channels}, "notes": list(self.notes)}
+        return {
+            "stable": self.stable,
+            "verdict": self.closed_loop.verdict,
+            "closed_loop_poles": [[float(p.real), float(p.imag)] for p in self.closed_loop.eigenvalues],
+            "coordinates": self.coordinates,
+            "outer_loop": self.outer_loop,
+            "eso": {
+                "beta1": self.eso.beta1,
+                "beta2": self.eso.beta2,
+                "alpha": self.eso.alpha,
+                "delta": self.eso.delta,
+            },
+            "v_ref": self.v_ref,
+            "omega_ref": self.omega_ref,
+            "channels": {c.channel: c.to_dict() for c in self.channels},
+            "notes": list(self.notes),
+        }
 
 
 def _channel_loop(name: str, A, B, C, i: int, omega: np.ndarray) -> ChannelLoop:
@@ -249,8 +276,15 @@ def _channel_loop(name: str, A, B, C, i: int, omega: np.ndarray) -> ChannelLoop:
     e = np.zeros((n, 1))
     e[i, 0] = 1.0
     P = np.eye(n) - e @ e.T
-    L = control.ss(A + B @ P @ C, B @ e, -(e.T @ C), np.zeros((1, 1)), inputs=[f"w_{name}"],
-                   outputs=[f"L_{name}"], name=f"L_{name}")
+    L = control.ss(
+        A + B @ P @ C,
+        B @ e,
+        -(e.T @ C),
+        np.zeros((1, 1)),
+        inputs=[f"w_{name}"],
+        outputs=[f"L_{name}"],
+        name=f"L_{name}",
+    )
     L = _reduce(L)
     S = control.feedback(control.ss([], [], [], [[1.0]]), L)
     T = control.feedback(L, 1)
@@ -261,18 +295,37 @@ def _channel_loop(name: str, A, B, C, i: int, omega: np.ndarray) -> ChannelLoop:
         bw = float(control.bandwidth(T))
     except (ValueError, control.ControlMIMONotImplemented):  # pragma: no cover - defensive
         bw = math.nan
-    return ChannelLoop(channel=name, L=L, S=S, T=T, gain_margin=float(gm), phase_margin_deg=float(pm),
-                       stability_margin=1.0 / ms, gain_crossover_rad_s=float(wgc),
-                       phase_crossover_rad_s=float(wpc), delay_margin_s=delay_margin(L),
-                       Ms=ms, Ms_frequency=wms, Mt=mt, Mt_frequency=wmt,
-                       sensitivity_bandwidth_rad_s=_crossing_bandwidth(S, omega, 1 / math.sqrt(2), True),
-                       bandwidth_rad_s=bw, open_loop_rhp_poles=int(np.sum(np.linalg.eigvals(L.A).real > 1e-9))
-                       if L.A.size else 0)
+    return ChannelLoop(
+        channel=name,
+        L=L,
+        S=S,
+        T=T,
+        gain_margin=float(gm),
+        phase_margin_deg=float(pm),
+        stability_margin=1.0 / ms,
+        gain_crossover_rad_s=float(wgc),
+        phase_crossover_rad_s=float(wpc),
+        delay_margin_s=delay_margin(L),
+        Ms=ms,
+        Ms_frequency=wms,
+        Mt=mt,
+        Mt_frequency=wmt,
+        sensitivity_bandwidth_rad_s=_crossing_bandwidth(S, omega, 1 / math.sqrt(2), True),
+        bandwidth_rad_s=bw,
+        open_loop_rhp_poles=int(np.sum(np.linalg.eigvals(L.A).real > 1e-9)) if L.A.size else 0,
+    )
 
 
-def loop_analysis(config: Config | None = None, v_ref: float = 0.5, omega_ref: float = 0.0,
-                  heading: float = 0.0, eso: ESOGains | None = None, outer_loop: bool = False,
-                  coordinates: str = "acceleration", omega: np.ndarray | None = None) -> LoopAnalysis:
+def loop_analysis(
+    config: Config | None = None,
+    v_ref: float = 0.5,
+    omega_ref: float = 0.0,
+    heading: float = 0.0,
+    eso: ESOGains | None = None,
+    outer_loop: bool = False,
+    coordinates: str = "acceleration",
+    omega: np.ndarray | None = None,
+) -> LoopAnalysis:
     """Break the velocity loops at the plant input, one channel at a time.
 
     Parameters
@@ -296,8 +349,14 @@ def loop_analysis(config: Config | None = None, v_ref: float = 0.5, omega_ref: f
     config = config or default_config()
     gains = eso or config.eso
     loop = tracking_error_loop(config, v_ref, omega_ref, heading, gains, outer_loop=outer_loop)
-    lin = linearise(loop.open_f, {"x": loop.x0, "tau_p": np.zeros(2), "w": np.zeros(5)}, states="x",
-                    inputs=("tau_p",), outputs="tau_c", state_names=loop.state_names)
+    lin = linearise(
+        loop.open_f,
+        {"x": loop.x0, "tau_p": np.zeros(2), "w": np.zeros(5)},
+        states="x",
+        inputs=("tau_p",),
+        outputs="tau_c",
+        state_names=loop.state_names,
+    )
     A, B, C = np.array(lin.A), np.array(lin.B), np.array(lin.C)
     if np.abs(lin.D).max(initial=0.0) > 0:
         raise AnalysisError("controller output depends directly on the plant input; cannot cut there")
@@ -315,8 +374,18 @@ def loop_analysis(config: Config | None = None, v_ref: float = 0.5, omega_ref: f
     notes = []
     fr = config.robot.friction[2]
     if fr > 0 and abs(omega_ref) < config.robot.friction_smoothing:
-        notes.append(f"at omega = {omega_ref:g} the smoothed yaw friction linearises to a viscous term "
-                     f"F_theta/(I v_s) = {fr / (config.robot.inertia * config.robot.friction_smoothing):.4g} 1/s "
-                     f"(valid only for |omega| < v_s = {config.robot.friction_smoothing:g} rad/s)")
-    return LoopAnalysis(channels=chans, closed_loop=closed, coordinates=coordinates, outer_loop=outer_loop,
-                        eso=gains, v_ref=float(v_ref), omega_ref=float(omega_ref), notes=tuple(notes))
+        notes.append(
+            f"at omega = {omega_ref:g} the smoothed yaw friction linearises to a viscous term "
+            f"F_theta/(I v_s) = {fr / (config.robot.inertia * config.robot.friction_smoothing):.4g} 1/s "
+            f"(valid only for |omega| < v_s = {config.robot.friction_smoothing:g} rad/s)"
+        )
+    return LoopAnalysis(
+        channels=chans,
+        closed_loop=closed,
+        coordinates=coordinates,
+        outer_loop=outer_loop,
+        eso=gains,
+        v_ref=float(v_ref),
+        omega_ref=float(omega_ref),
+        notes=tuple(notes),
+    )

@@ -132,12 +132,22 @@ class SquareWaveError:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-dict form."""
-        return {"max_outside_windows": self.max_outside_windows, "rms": self.rms,
-                "max_error": self.max_error, "source": self.source}
+        return {
+            "max_outside_windows": self.max_outside_windows,
+            "rms": self.rms,
+            "max_error": self.max_error,
+            "source": self.source,
+        }
 
 
-def eso_gains(beta1: float | None = None, beta2: float | None = None, *, bandwidth: float | None = None,
-              alpha: float = 1.0, delta: float = 0.01) -> ESOGains:
+def eso_gains(
+    beta1: float | None = None,
+    beta2: float | None = None,
+    *,
+    bandwidth: float | None = None,
+    alpha: float = 1.0,
+    delta: float = 0.01,
+) -> ESOGains:
     """Validated :class:`ESOGains` from (β1, β2) or from a bandwidth ω_o.
 
     Raises
@@ -166,8 +176,16 @@ def eso_statespace(beta1: float, beta2: float):
 
     A = np.array([[-beta1, 1.0], [-beta2, 0.0]])
     B = np.array([[beta1, 1.0], [beta2, 0.0]])
-    return control.ss(A, B, np.eye(2), np.zeros((2, 2)), states=["z1", "z2"], inputs=["y", "u"],
-                      outputs=["z1", "z2"], name="eso")
+    return control.ss(
+        A,
+        B,
+        np.eye(2),
+        np.zeros((2, 2)),
+        states=["z1", "z2"],
+        inputs=["y", "u"],
+        outputs=["z1", "z2"],
+        name="eso",
+    )
 
 
 def disturbance_transfer(beta1: float, beta2: float):
@@ -218,8 +236,9 @@ def _expm2_apply(A: np.ndarray, tau: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.real(f1[:, None] * x[None, :] + f2[:, None] * Ax[None, :])
 
 
-def square_wave_error_linear(beta1: float, beta2: float,
-                             spec: SquareWaveSpec | None = None) -> SquareWaveError:
+def square_wave_error_linear(
+    beta1: float, beta2: float, spec: SquareWaveSpec | None = None
+) -> SquareWaveError:
     """Exact estimation error of the linear ESO for the square-wave disturbance.
 
     Error states (e1 = z1 − v, e2 = z2 − x_t): ė1 = e2 − β1 e1, ė2 = −β2 e1 − ẋ_t;
@@ -245,8 +264,11 @@ def square_wave_error_linear(beta1: float, beta2: float,
     t = np.concatenate(ts)
     e = np.concatenate(es)
     mask = spec.outside_windows(t)
-    return SquareWaveError(max_outside_windows=float(np.abs(e[mask]).max()),
-                           rms=float(np.sqrt(np.mean(e * e))), max_error=float(np.abs(e).max()))
+    return SquareWaveError(
+        max_outside_windows=float(np.abs(e[mask]).max()),
+        rms=float(np.sqrt(np.mean(e * e))),
+        max_error=float(np.abs(e).max()),
+    )
 
 
 @dataclass(frozen=True)
@@ -311,10 +333,14 @@ class ObserverAnalysis:
     def to_dict(self) -> dict[str, Any]:
         """The JSON form used by ``dmeda analyse observer``."""
         return {
-            "beta1": self.gains.beta1, "beta2": self.gains.beta2, "alpha": self.gains.alpha,
-            "delta": self.gains.delta, "linear_zone_beta2": self.beta2,
+            "beta1": self.gains.beta1,
+            "beta2": self.gains.beta2,
+            "alpha": self.gains.alpha,
+            "delta": self.gains.delta,
+            "linear_zone_beta2": self.beta2,
             "poles": [[float(p.real), float(p.imag)] for p in self.poles],
-            "stable": self.stable, "stable_continuous": self.stable_continuous,
+            "stable": self.stable,
+            "stable_continuous": self.stable_continuous,
             "natural_frequency_rad_s": self.natural_frequency,
             "damping": self.damping,
             "disturbance_bandwidth_rad_s": self.disturbance_bandwidth_rad_s,
@@ -326,13 +352,15 @@ class ObserverAnalysis:
             "noise_gain_h2": self.noise_gain_h2,
             "square_wave_error_max_linear": self.square_wave.max_outside_windows,
             "square_wave_error_rms_linear": self.square_wave.rms,
-            "sample_time": self.sample_time, "discrete_pole_radius": self.discrete_pole_radius,
+            "sample_time": self.sample_time,
+            "discrete_pole_radius": self.discrete_pole_radius,
             "notes": list(self.notes),
         }
 
 
-def analyse_observer(gains: ESOGains, sample_time: float | None = None,
-                     square_wave: SquareWaveSpec | None = None) -> ObserverAnalysis:
+def analyse_observer(
+    gains: ESOGains, sample_time: float | None = None, square_wave: SquareWaveSpec | None = None
+) -> ObserverAnalysis:
     """Analyse one ESO gain choice.
 
     Parameters
@@ -360,8 +388,10 @@ def analyse_observer(gains: ESOGains, sample_time: float | None = None,
     stable_continuous = stable
     notes = []
     if not gains.is_linear:
-        notes.append(f"fal ESO (alpha={gains.alpha}, delta={gains.delta}): linear-zone beta2 = "
-                     f"{b2:.6g}; for |e| > delta the effective gain falls as beta2*|e|^(alpha-1)")
+        notes.append(
+            f"fal ESO (alpha={gains.alpha}, delta={gains.delta}): linear-zone beta2 = "
+            f"{b2:.6g}; for |e| > delta the effective gain falls as beta2*|e|^(alpha-1)"
+        )
     gd = disturbance_transfer(b1, b2)
     bw = float(control.bandwidth(gd))
     info = control.step_info(gd, SettlingTimeThreshold=0.02)
@@ -375,17 +405,26 @@ def analyse_observer(gains: ESOGains, sample_time: float | None = None,
             notes.append(f"forward-Euler ESO with T={ts:g} s is unstable (|z|max={radius:.4g})")
     slow = float(np.max(poles.real))
     return ObserverAnalysis(
-        gains=gains, beta1=b1, beta2=b2, poles=poles, stable=stable,
-        natural_frequency=math.sqrt(b2), damping=b1 / (2.0 * math.sqrt(b2)),
+        gains=gains,
+        beta1=b1,
+        beta2=b2,
+        poles=poles,
+        stable=stable,
+        natural_frequency=math.sqrt(b2),
+        damping=b1 / (2.0 * math.sqrt(b2)),
         disturbance_bandwidth_rad_s=bw,
         disturbance_bandwidth_analytic_rad_s=analytic_disturbance_bandwidth(b1, b2),
         slowest_time_constant_s=-1.0 / slow,
         settling_time_2pct_s=float(info["SettlingTime"]),
-        noise_gain_peak=b2 / b1, noise_gain_peak_frequency_rad_s=math.sqrt(b2),
+        noise_gain_peak=b2 / b1,
+        noise_gain_peak_frequency_rad_s=math.sqrt(b2),
         noise_gain_h2=b2 / math.sqrt(2.0 * b1),
         square_wave=square_wave_error_linear(b1, b2, square_wave),
-        sample_time=sample_time, discrete_pole_radius=radius, notes=tuple(notes),
-        stable_continuous=stable_continuous)
+        sample_time=sample_time,
+        discrete_pole_radius=radius,
+        notes=tuple(notes),
+        stable_continuous=stable_continuous,
+    )
 
 
 @dataclass(frozen=True)
@@ -402,8 +441,15 @@ class ObserverSweep:
 
     def to_dict(self) -> dict[str, Any]:
         """Column-wise plain dict."""
-        keys = ("beta1", "beta2", "disturbance_bandwidth_rad_s", "slowest_time_constant_s",
-                "noise_gain_peak", "noise_gain_h2", "square_wave_error_max_linear")
+        keys = (
+            "beta1",
+            "beta2",
+            "disturbance_bandwidth_rad_s",
+            "slowest_time_constant_s",
+            "noise_gain_peak",
+            "noise_gain_h2",
+            "square_wave_error_max_linear",
+        )
         out: dict[str, Any] = {"parameter": self.parameter, "values": self.values}
         out.update({k: self.column(k) for k in keys})
         out["stable"] = [a.stable for a in self.analyses]
@@ -419,27 +465,45 @@ def _check_values(values: Sequence[float], name: str) -> np.ndarray:
     return arr
 
 
-def observer_sweep(bandwidths: Sequence[float], alpha: float = 1.0, delta: float = 0.01,
-                   square_wave: SquareWaveSpec | None = None,
-                   sample_time: float | None = None) -> ObserverSweep:
+def observer_sweep(
+    bandwidths: Sequence[float],
+    alpha: float = 1.0,
+    delta: float = 0.01,
+    square_wave: SquareWaveSpec | None = None,
+    sample_time: float | None = None,
+) -> ObserverSweep:
     """Analyse β1 = 2ω_o, β2 = ω_o² for each bandwidth ω_o."""
     arr = _check_values(bandwidths, "bandwidth")
-    res = tuple(analyse_observer(ESOGains.from_bandwidth(float(w), alpha=alpha, delta=delta),
-                                 sample_time=sample_time, square_wave=square_wave) for w in arr)
+    res = tuple(
+        analyse_observer(
+            ESOGains.from_bandwidth(float(w), alpha=alpha, delta=delta),
+            sample_time=sample_time,
+            square_wave=square_wave,
+        )
+        for w in arr
+    )
     return ObserverSweep(analyses=res, parameter="bandwidth", values=arr)
 
 
-def observer_grid(beta1_values: Sequence[float], beta2_values: Sequence[float],
-                  square_wave: SquareWaveSpec | None = None) -> dict[str, np.ndarray]:
+def observer_grid(
+    beta1_values: Sequence[float], beta2_values: Sequence[float], square_wave: SquareWaveSpec | None = None
+) -> dict[str, np.ndarray]:
     """Metrics on a (β1, β2) grid: arrays of shape (len(beta1), len(beta2))."""
     b1s = _check_values(beta1_values, "beta1")
     b2s = _check_values(beta2_values, "beta2")
-    keys = ("disturbance_bandwidth_rad_s", "slowest_time_constant_s", "noise_gain_peak",
-            "noise_gain_h2", "square_wave_error_max_linear")
+    keys = (
+        "disturbance_bandwidth_rad_s",
+        "slowest_time_constant_s",
+        "noise_gain_peak",
+        "noise_gain_h2",
+        "square_wave_error_max_linear",
+    )
     out = {k: np.zeros((b1s.size, b2s.size)) for k in keys}
     for i, b1 in enumerate(b1s):
         for j, b2 in enumerate(b2s):
-            d = analyse_observer(ESOGains(beta1=float(b1), beta2=float(b2)), square_wave=square_wave).to_dict()
+            d = analyse_observer(
+                ESOGains(beta1=float(b1), beta2=float(b2)), square_wave=square_wave
+            ).to_dict()
             for k in keys:
                 out[k][i, j] = d[k]
     out["beta1"] = b1s
@@ -485,8 +549,14 @@ class Recommendation:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-dict form."""
-        return {"bandwidth_rad_s": self.bandwidth, "beta1": self.gains.beta1, "beta2": self.gains.beta2,
-                "criteria": self.criteria, "reasons": list(self.reasons), "candidates": list(self.table)}
+        return {
+            "bandwidth_rad_s": self.bandwidth,
+            "beta1": self.gains.beta1,
+            "beta2": self.gains.beta2,
+            "criteria": self.criteria,
+            "reasons": list(self.reasons),
+            "candidates": list(self.table),
+        }
 
 
 def control_noise_peak(kf: float, beta1: float, beta2: float) -> float:
@@ -508,10 +578,16 @@ def control_noise_peak(kf: float, beta1: float, beta2: float) -> float:
 DEFAULT_CANDIDATES = (1.0, 2.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 60.0, 80.0, 100.0)
 
 
-def recommend_bandwidth(config: Any = None, v_ref: float = 0.5, square_wave: SquareWaveSpec | None = None,
-                        separation: float = 5.0, error_fraction: float = 0.01, min_damping: float = 0.2,
-                        control_noise_increase: float = 0.05,
-                        candidates: Sequence[float] = DEFAULT_CANDIDATES) -> Recommendation:
+def recommend_bandwidth(
+    config: Any = None,
+    v_ref: float = 0.5,
+    square_wave: SquareWaveSpec | None = None,
+    separation: float = 5.0,
+    error_fraction: float = 0.01,
+    min_damping: float = 0.2,
+    control_noise_increase: float = 0.05,
+    candidates: Sequence[float] = DEFAULT_CANDIDATES,
+) -> Recommendation:
     """Smallest candidate ω_o (β1 = 2ω_o, β2 = ω_o²) meeting the observer design rules.
 
     Rules
@@ -548,22 +624,31 @@ def recommend_bandwidth(config: Any = None, v_ref: float = 0.5, square_wave: Squ
         a = analyse_observer(ESOGains.from_bandwidth(float(w)), square_wave=spec)
         zeta = stability(tracking_error_model(config, v_ref=v_ref, eso=a.gains), lyapunov=False).min_damping
         ksp = control_noise_peak(kf, a.beta1, a.beta2)
-        row = {"bandwidth_rad_s": float(w), "square_wave_error_linear": a.square_wave.max_outside_windows,
-               "tracking_loop_min_damping": zeta, "control_noise_peak": ksp,
-               "z2_noise_peak": a.noise_gain_peak, "z2_noise_h2": a.noise_gain_h2,
-               "rule_speed": a.square_wave.max_outside_windows <= error_fraction * jump,
-               "rule_separation": w >= separation * tb, "rule_damping": zeta >= min_damping,
-               "rule_control_noise": ksp <= (1.0 + control_noise_increase) * kf}
+        row = {
+            "bandwidth_rad_s": float(w),
+            "square_wave_error_linear": a.square_wave.max_outside_windows,
+            "tracking_loop_min_damping": zeta,
+            "control_noise_peak": ksp,
+            "z2_noise_peak": a.noise_gain_peak,
+            "z2_noise_h2": a.noise_gain_h2,
+            "rule_speed": a.square_wave.max_outside_windows <= error_fraction * jump,
+            "rule_separation": w >= separation * tb,
+            "rule_damping": zeta >= min_damping,
+            "rule_control_noise": ksp <= (1.0 + control_noise_increase) * kf,
+        }
         for k in ("rule_speed", "rule_separation", "rule_damping", "rule_control_noise"):
             row[k] = bool(row[k])
-        row["admissible"] = all(row[k] for k in ("rule_speed", "rule_separation", "rule_damping",
-                                                 "rule_control_noise"))
+        row["admissible"] = all(
+            row[k] for k in ("rule_speed", "rule_separation", "rule_damping", "rule_control_noise")
+        )
         table.append(row)
         if chosen is None and row["admissible"]:
             chosen = (a, row)
     if chosen is None:
-        raise AnalysisError("no candidate bandwidth meets the observer design rules; relax them "
-                            "(separation, error_fraction, min_damping, control_noise_increase)")
+        raise AnalysisError(
+            "no candidate bandwidth meets the observer design rules; relax them "
+            "(separation, error_fraction, min_damping, control_noise_increase)"
+        )
     a, row = chosen
     w = row["bandwidth_rad_s"]
     reasons = (
@@ -577,7 +662,18 @@ def recommend_bandwidth(config: Any = None, v_ref: float = 0.5, square_wave: Squ
         f"smallest admissible candidate: z2 noise grows as omega_o^1.5 (H2 = {a.noise_gain_h2:.3g}, "
         f"peak beta2/beta1 = {a.noise_gain_peak:.3g} 1/s)",
     )
-    return Recommendation(bandwidth=float(w), gains=a.gains, reasons=reasons, table=tuple(table),
-                          criteria={"tracking_bandwidth_rad_s": tb, "velocity_gain": kf, "separation": separation,
-                                    "error_fraction": error_fraction, "min_damping": min_damping,
-                                    "control_noise_increase": control_noise_increase, "v_ref": v_ref})
+    return Recommendation(
+        bandwidth=float(w),
+        gains=a.gains,
+        reasons=reasons,
+        table=tuple(table),
+        criteria={
+            "tracking_bandwidth_rad_s": tb,
+            "velocity_gain": kf,
+            "separation": separation,
+            "error_fraction": error_fraction,
+            "min_damping": min_damping,
+            "control_noise_increase": control_noise_increase,
+            "v_ref": v_ref,
+        },
+    )

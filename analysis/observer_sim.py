@@ -24,9 +24,13 @@ from .observer import SquareWaveError
 __all__ = ["simulated_square_wave_error", "simulated_sweep", "residual_oscillation", "noise_response"]
 
 
-def simulated_square_wave_error(gains: ESOGains | None = None, config: Config | None = None,
-                                duration: float = 300.0, dt: float = 1e-3,
-                                method: str = "rk4") -> tuple[SquareWaveError, Any]:
+def simulated_square_wave_error(
+    gains: ESOGains | None = None,
+    config: Config | None = None,
+    duration: float = 300.0,
+    dt: float = 1e-3,
+    method: str = "rk4",
+) -> tuple[SquareWaveError, Any]:
     """Run the Fig. 10 square-wave scenario and measure the v-channel estimation error.
 
     Parameters
@@ -54,26 +58,48 @@ def simulated_square_wave_error(gains: ESOGains | None = None, config: Config | 
     res = simulate(loop, duration, dt=dt, method=method)
     m = res.metrics
     err = res.z2[:, 0] - res.xt[:, 0]
-    label = f"simulation ({method}, dt={dt:g} s, {duration:g} s, " + \
-            ("linear ESO)" if config.eso.is_linear else f"fal alpha={config.eso.alpha:g} delta={config.eso.delta:g})")
-    out = SquareWaveError(max_outside_windows=float(m.disturbance_estimate_error_max),
-                          rms=float(np.sqrt(np.mean(err * err))), max_error=float(np.abs(err).max()),
-                          source=label)
+    label = f"simulation ({method}, dt={dt:g} s, {duration:g} s, " + (
+        "linear ESO)"
+        if config.eso.is_linear
+        else f"fal alpha={config.eso.alpha:g} delta={config.eso.delta:g})"
+    )
+    out = SquareWaveError(
+        max_outside_windows=float(m.disturbance_estimate_error_max),
+        rms=float(np.sqrt(np.mean(err * err))),
+        max_error=float(np.abs(err).max()),
+        source=label,
+    )
     return out, res
 
 
-def simulated_sweep(bandwidths: Sequence[float], config: Config | None = None, duration: float = 300.0,
-                    dt: float = 1e-3, alpha: float = 1.0, delta: float = 0.01) -> list[SquareWaveError]:
+def simulated_sweep(
+    bandwidths: Sequence[float],
+    config: Config | None = None,
+    duration: float = 300.0,
+    dt: float = 1e-3,
+    alpha: float = 1.0,
+    delta: float = 0.01,
+) -> list[SquareWaveError]:
     """:func:`simulated_square_wave_error` for β1 = 2ω_o, β2 = ω_o² over *bandwidths*."""
     values = np.asarray(bandwidths, dtype=float).ravel()
     if values.size == 0:
         raise AnalysisError("empty sweep of bandwidth")
-    return [simulated_square_wave_error(ESOGains.from_bandwidth(float(w), alpha=alpha, delta=delta),
-                                        config, duration, dt)[0] for w in values]
+    return [
+        simulated_square_wave_error(
+            ESOGains.from_bandwidth(float(w), alpha=alpha, delta=delta), config, duration, dt
+        )[0]
+        for w in values
+    ]
 
 
-def residual_oscillation(gains: ESOGains | None = None, config: Config | None = None, duration: float = 80.0,
-                         settle: float = 50.0, initial_offset: float = 0.05, dt: float = 1e-3) -> dict[str, float]:
+def residual_oscillation(
+    gains: ESOGains | None = None,
+    config: Config | None = None,
+    duration: float = 80.0,
+    settle: float = 50.0,
+    initial_offset: float = 0.05,
+    dt: float = 1e-3,
+) -> dict[str, float]:
     """Residual motion on the straight line after the transient (nonlinear check of small-signal stability).
 
     Starts with a lateral offset, simulates *duration* seconds and measures, for
@@ -95,13 +121,22 @@ def residual_oscillation(gains: ESOGains | None = None, config: Config | None = 
     m = res.t >= settle
     ey = res.errors[m, 1]
     om = res.state("omega")[m]
-    return {"lateral_error_peak_to_peak_m": float(ey.max() - ey.min()),
-            "yaw_rate_peak_rad_s": float(np.abs(om).max()),
-            "steady_position_error_max_m": float(res.metrics.steady_position_error_max)}
+    return {
+        "lateral_error_peak_to_peak_m": float(ey.max() - ey.min()),
+        "yaw_rate_peak_rad_s": float(np.abs(om).max()),
+        "steady_position_error_max_m": float(res.metrics.steady_position_error_max),
+    }
 
 
-def noise_response(gains: ESOGains | None = None, config: Config | None = None, noise: float = 0.2,
-                   duration: float = 30.0, settle: float = 5.0, seed: int = 0, dt: float = 1e-3) -> dict[str, float]:
+def noise_response(
+    gains: ESOGains | None = None,
+    config: Config | None = None,
+    noise: float = 0.2,
+    duration: float = 30.0,
+    settle: float = 5.0,
+    seed: int = 0,
+    dt: float = 1e-3,
+) -> dict[str, float]:
     """Straight-line run with multiplicative uniform measurement noise on (v, ω) (Table 2 setting).
 
     Returns the standard deviation of the v-channel estimation error z2 − x_t and of the
@@ -117,6 +152,8 @@ def noise_response(gains: ESOGains | None = None, config: Config | None = None, 
     loop = closed_loop(config, reference="line", options=ClosedLoopOptions(noise=noise))
     res = simulate(loop, duration, dt=dt, method="rk4", seed=seed)
     m = res.t >= settle
-    return {"z2_error_std": float(np.std(res.z2[m, 0] - res.xt[m, 0])),
-            "torque_std": float(np.std(res.torque_commands[m, 0])),
-            "steady_position_error_max_m": float(res.metrics.steady_position_error_max)}
+    return {
+        "z2_error_std": float(np.std(res.z2[m, 0] - res.xt[m, 0])),
+        "torque_std": float(np.std(res.torque_commands[m, 0])),
+        "steady_position_error_max_m": float(res.metrics.steady_position_error_max),
+    }

@@ -71,8 +71,12 @@ class ReportResult:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-dict form."""
-        return {"html": str(self.html), "files": [str(f) for f in self.files],
-                "seconds": self.seconds, "summary": self.summary}
+        return {
+            "html": str(self.html),
+            "files": [str(f) for f in self.files],
+            "seconds": self.seconds,
+            "summary": self.summary,
+        }
 
 
 def _fmt(x: Any, digits: int = 4) -> str:
@@ -114,14 +118,24 @@ class _Data:
     summary: dict[str, Any] = field(default_factory=dict)
 
 
-def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ESOGains, quick: bool,
-                      simulate_square: bool, rec: Any) -> None:
+def _observer_section(
+    data: _Data,
+    config: Config,
+    analysed: ESOGains,
+    other: ESOGains,
+    quick: bool,
+    simulate_square: bool,
+    rec: Any,
+) -> None:
     from .observer_sim import simulated_square_wave_error
 
     spec = SquareWaveSpec()
-    choices = {"paper (β1=160, β2=110)": ESOGains.paper(),
-               f"toolbox default (RECOMMENDED_ESO_BANDWIDTH = {RECOMMENDED_ESO_BANDWIDTH:g})":
-                   ESOGains.from_bandwidth(RECOMMENDED_ESO_BANDWIDTH)}
+    choices = {
+        "paper (β1=160, β2=110)": ESOGains.paper(),
+        f"toolbox default (RECOMMENDED_ESO_BANDWIDTH = {RECOMMENDED_ESO_BANDWIDTH:g})": ESOGains.from_bandwidth(
+            RECOMMENDED_ESO_BANDWIDTH
+        ),
+    }
     if rec.gains not in choices.values():
         choices[f"this study's recommendation (ω_o = {rec.bandwidth:g})"] = rec.gains
     choices["fal α=0.5, δ=0.01 with paper β"] = ESOGains(160.0, 110.0, alpha=0.5, delta=0.01)
@@ -134,83 +148,158 @@ def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ES
     rows, summary = [], {}
     for label, g in choices.items():
         a = analyse_observer(g, sample_time=1e-3, square_wave=spec)
-        sim = (simulated_square_wave_error(g, config, duration=duration)[0]
-               if simulate_square and label in simulated_rows else None)
+        sim = (
+            simulated_square_wave_error(g, config, duration=duration)[0]
+            if simulate_square and label in simulated_rows
+            else None
+        )
         tl = stability(tracking_error_model(config, eso=g), lyapunov=False)
-        rows.append({"label": label, "beta1": _fmt(g.beta1), "beta2": _fmt(g.beta2), "alpha": _fmt(g.alpha),
-                     "beta2_eff": _fmt(a.beta2), "poles": _pole_text(a.poles), "zeta": _fmt(a.damping, 3),
-                     "tau": _fmt(a.slowest_time_constant_s), "ts": _fmt(a.settling_time_2pct_s),
-                     "bw": _fmt(a.disturbance_bandwidth_rad_s), "bw_an": _fmt(a.disturbance_bandwidth_analytic_rad_s),
-                     "noise_peak": _fmt(a.noise_gain_peak), "noise_h2": _fmt(a.noise_gain_h2),
-                     "sq_lin": _small(a.square_wave.max_outside_windows),
-                     "sq_sim": _fmt(sim.max_outside_windows) if sim else "not run",
-                     "euler": _fmt(a.stable),
-                     "loop_zeta": _fmt(tl.min_damping, 3), "loop_abscissa": _fmt(tl.spectral_abscissa)})
-        summary[label] = {"poles": a.poles, "disturbance_bandwidth_rad_s": a.disturbance_bandwidth_rad_s,
-                          "slowest_time_constant_s": a.slowest_time_constant_s,
-                          "noise_gain_peak": a.noise_gain_peak, "noise_gain_h2": a.noise_gain_h2,
-                          "square_wave_error_max_linear": a.square_wave.max_outside_windows,
-                          "square_wave_error_max_simulated": sim.max_outside_windows if sim else None,
-                          "tracking_loop_min_damping": tl.min_damping}
+        rows.append(
+            {
+                "label": label,
+                "beta1": _fmt(g.beta1),
+                "beta2": _fmt(g.beta2),
+                "alpha": _fmt(g.alpha),
+                "beta2_eff": _fmt(a.beta2),
+                "poles": _pole_text(a.poles),
+                "zeta": _fmt(a.damping, 3),
+                "tau": _fmt(a.slowest_time_constant_s),
+                "ts": _fmt(a.settling_time_2pct_s),
+                "bw": _fmt(a.disturbance_bandwidth_rad_s),
+                "bw_an": _fmt(a.disturbance_bandwidth_analytic_rad_s),
+                "noise_peak": _fmt(a.noise_gain_peak),
+                "noise_h2": _fmt(a.noise_gain_h2),
+                "sq_lin": _small(a.square_wave.max_outside_windows),
+                "sq_sim": _fmt(sim.max_outside_windows) if sim else "not run",
+                "euler": _fmt(a.stable),
+                "loop_zeta": _fmt(tl.min_damping, 3),
+                "loop_abscissa": _fmt(tl.spectral_abscissa),
+            }
+        )
+        summary[label] = {
+            "poles": a.poles,
+            "disturbance_bandwidth_rad_s": a.disturbance_bandwidth_rad_s,
+            "slowest_time_constant_s": a.slowest_time_constant_s,
+            "noise_gain_peak": a.noise_gain_peak,
+            "noise_gain_h2": a.noise_gain_h2,
+            "square_wave_error_max_linear": a.square_wave.max_outside_windows,
+            "square_wave_error_max_simulated": sim.max_outside_windows if sim else None,
+            "tracking_loop_min_damping": tl.min_damping,
+        }
     data.context["observer_rows"] = rows
     data.summary["observer"] = summary
     data.context["recommendation"] = rec.to_dict()
-    data.context["rec_rows"] = [{"w": _fmt(r["bandwidth_rad_s"], 3), "sq": _small(r["square_wave_error_linear"]),
-                                 "z": _fmt(r["tracking_loop_min_damping"], 3), "ks": _fmt(r["control_noise_peak"], 4),
-                                 "h2": _fmt(r["z2_noise_h2"], 3),
-                                 "rules": " ".join(("✔" if r[k] else "✘") for k in
-                                                   ("rule_speed", "rule_separation", "rule_damping",
-                                                    "rule_control_noise")),
-                                 "ok": r["admissible"]} for r in rec.table]
+    data.context["rec_rows"] = [
+        {
+            "w": _fmt(r["bandwidth_rad_s"], 3),
+            "sq": _small(r["square_wave_error_linear"]),
+            "z": _fmt(r["tracking_loop_min_damping"], 3),
+            "ks": _fmt(r["control_noise_peak"], 4),
+            "h2": _fmt(r["z2_noise_h2"], 3),
+            "rules": " ".join(
+                ("✔" if r[k] else "✘")
+                for k in ("rule_speed", "rule_separation", "rule_damping", "rule_control_noise")
+            ),
+            "ok": r["admissible"],
+        }
+        for r in rec.table
+    ]
     data.summary["recommendation"] = {k: v for k, v in rec.to_dict().items() if k != "candidates"}
     paper = analyse_observer(ESOGains.paper(), square_wave=spec)
     p_slow = complex(paper.poles[-1]).real
     psim = summary["paper (β1=160, β2=110)"]["square_wave_error_max_simulated"]
-    sim_text = "not run" if psim is None else (
-        f"{psim:.4g} m/s², {100 * abs(psim / paper.square_wave.max_outside_windows - 1):.2g} % from the linear value"
-        f" ({duration:g} s run)")
+    sim_text = (
+        "not run"
+        if psim is None
+        else (
+            f"{psim:.4g} m/s², {100 * abs(psim / paper.square_wave.max_outside_windows - 1):.2g} % from the linear value"
+            f" ({duration:g} s run)"
+        )
+    )
     data.context["paper"] = {
-        "poles": _pole_text(paper.poles), "slow": _fmt(p_slow), "tau": _fmt(paper.slowest_time_constant_s, 3),
-        "wn": _fmt(paper.natural_frequency, 3), "approx_slow": _fmt(paper.beta2 / paper.beta1, 4), "sim": sim_text,
-        "approx_tau": _fmt(160.0 / 110.0, 3), "ts": _fmt(paper.settling_time_2pct_s, 3),
-        "zeta": _fmt(paper.damping, 3), "bw": _fmt(paper.disturbance_bandwidth_rad_s, 3),
+        "poles": _pole_text(paper.poles),
+        "slow": _fmt(p_slow),
+        "tau": _fmt(paper.slowest_time_constant_s, 3),
+        "wn": _fmt(paper.natural_frequency, 3),
+        "approx_slow": _fmt(paper.beta2 / paper.beta1, 4),
+        "sim": sim_text,
+        "approx_tau": _fmt(160.0 / 110.0, 3),
+        "ts": _fmt(paper.settling_time_2pct_s, 3),
+        "zeta": _fmt(paper.damping, 3),
+        "bw": _fmt(paper.disturbance_bandwidth_rad_s, 3),
         "residual_2s": _fmt(paper.square_wave.max_outside_windows / (2 * spec.amplitude) * 100, 3),
-        "sq": _fmt(paper.square_wave.max_outside_windows, 3), "edge": _fmt(2 * spec.amplitude)}
+        "sq": _fmt(paper.square_wave.max_outside_windows, 3),
+        "edge": _fmt(2 * spec.amplitude),
+    }
     # sweep
     ws = np.geomspace(1.0, 300.0, 7 if quick else 16)
     sw = observer_sweep(ws, square_wave=spec)
-    loop_zeta = [stability(tracking_error_model(config, eso=ESOGains.from_bandwidth(float(w))),
-                           lyapunov=False).min_damping for w in ws]
+    loop_zeta = [
+        stability(
+            tracking_error_model(config, eso=ESOGains.from_bandwidth(float(w))), lyapunov=False
+        ).min_damping
+        for w in ws
+    ]
     sim_ws = np.array([2.0, 5.0, 10.0, 20.0, 50.0, 100.0]) if not quick else np.zeros(0)
-    sims = [simulated_square_wave_error(ESOGains.from_bandwidth(float(w)), config, duration=duration)[0]
-            .max_outside_windows for w in sim_ws] if simulate_square else []
+    sims = (
+        [
+            simulated_square_wave_error(ESOGains.from_bandwidth(float(w)), config, duration=duration)[
+                0
+            ].max_outside_windows
+            for w in sim_ws
+        ]
+        if simulate_square
+        else []
+    )
     paper_sim = summary["paper (β1=160, β2=110)"]["square_wave_error_max_simulated"]
     paper_loop = summary["paper (β1=160, β2=110)"]["tracking_loop_min_damping"]
     curves = {
-        "disturbance bandwidth ω_b [rad/s]": {"β2/(s²+β1 s+β2), −3 dB": sw.column("disturbance_bandwidth_rad_s")},
-        "noise gain y → z2 [1/s]": {"peak β2/β1": sw.column("noise_gain_peak"), "H2 β2/√(2β1)": sw.column("noise_gain_h2")},
-        "square-wave error outside 2 s windows [m/s²]": {"linear, exact": sw.column("square_wave_error_max_linear")},
+        "disturbance bandwidth ω_b [rad/s]": {
+            "β2/(s²+β1 s+β2), −3 dB": sw.column("disturbance_bandwidth_rad_s")
+        },
+        "noise gain y → z2 [1/s]": {
+            "peak β2/β1": sw.column("noise_gain_peak"),
+            "H2 β2/√(2β1)": sw.column("noise_gain_h2"),
+        },
+        "square-wave error outside 2 s windows [m/s²]": {
+            "linear, exact": sw.column("square_wave_error_max_linear")
+        },
         "tracking loop: smallest damping ratio": {"linearised full loop": np.array(loop_zeta)},
     }
-    marks = {"paper gains": {"x": paper.disturbance_bandwidth_rad_s * 0 + paper.natural_frequency,
-                             "disturbance bandwidth ω_b [rad/s]": paper.disturbance_bandwidth_rad_s,
-                             "noise gain y → z2 [1/s]": paper.noise_gain_peak,
-                             "square-wave error outside 2 s windows [m/s²]": paper.square_wave.max_outside_windows,
-                             "tracking loop: smallest damping ratio": paper_loop or math.nan}}
+    marks = {
+        "paper gains": {
+            "x": paper.disturbance_bandwidth_rad_s * 0 + paper.natural_frequency,
+            "disturbance bandwidth ω_b [rad/s]": paper.disturbance_bandwidth_rad_s,
+            "noise gain y → z2 [1/s]": paper.noise_gain_peak,
+            "square-wave error outside 2 s windows [m/s²]": paper.square_wave.max_outside_windows,
+            "tracking loop: smallest damping ratio": paper_loop or math.nan,
+        }
+    }
     ra = analyse_observer(rec.gains, square_wave=spec)
     marks[f"recommended ω_o = {rec.bandwidth:g}"] = {
-        "x": rec.bandwidth, "disturbance bandwidth ω_b [rad/s]": ra.disturbance_bandwidth_rad_s,
+        "x": rec.bandwidth,
+        "disturbance bandwidth ω_b [rad/s]": ra.disturbance_bandwidth_rad_s,
         "noise gain y → z2 [1/s]": ra.noise_gain_peak,
         "square-wave error outside 2 s windows [m/s²]": max(ra.square_wave.max_outside_windows, 1e-9),
-        "tracking loop: smallest damping ratio": stability(tracking_error_model(config, eso=rec.gains),
-                                                           lyapunov=False).min_damping}
+        "tracking loop: smallest damping ratio": stability(
+            tracking_error_model(config, eso=rec.gains), lyapunov=False
+        ).min_damping,
+    }
     curves["square-wave error outside 2 s windows [m/s²]"] = {
-        k: np.maximum(v, 1e-9) for k, v in curves["square-wave error outside 2 s windows [m/s²]"].items()}
+        k: np.maximum(v, 1e-9) for k, v in curves["square-wave error outside 2 s windows [m/s²]"].items()
+    }
     marks["paper gains"]["square-wave error outside 2 s windows [m/s²]"] = max(
-        marks["paper gains"]["square-wave error outside 2 s windows [m/s²]"], 1e-9)
-    fig = fq.sweep_figure(ws, curves, marks, linear_panels=("tracking loop: smallest damping ratio",),
-                          floor={"square-wave error outside 2 s windows [m/s²]": 1e-9}, xlabel="ω_o [rad/s] (paper's gains at ω_n = √β2)",
-                          title="ESO gain study: speed vs noise (bandwidth parameterisation β1=2ω_o, β2=ω_o²)")
+        marks["paper gains"]["square-wave error outside 2 s windows [m/s²]"], 1e-9
+    )
+    fig = fq.sweep_figure(
+        ws,
+        curves,
+        marks,
+        linear_panels=("tracking loop: smallest damping ratio",),
+        floor={"square-wave error outside 2 s windows [m/s²]": 1e-9},
+        xlabel="ω_o [rad/s] (paper's gains at ω_n = √β2)",
+        title="ESO gain study: speed vs noise (bandwidth parameterisation β1=2ω_o, β2=ω_o²)",
+    )
     if sims or paper_sim:
         ax = fig.axes[2]
         ax.loglog(sim_ws, np.maximum(sims, 1e-9), "s", mfc="none", label="nonlinear simulation")
@@ -219,9 +308,23 @@ def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ES
         ax.legend(fontsize=7)
     data.figures["observer_sweep"] = fig
     data.context["sweep_rows"] = [
-        {"w": _fmt(w, 3), "bw": _fmt(b, 4), "np": _fmt(n1, 4), "h2": _fmt(h2, 4), "sq": _small(s), "lz": _fmt(z, 3)}
-        for w, b, n1, h2, s, z in zip(ws, sw.column("disturbance_bandwidth_rad_s"), sw.column("noise_gain_peak"),
-                                       sw.column("noise_gain_h2"), sw.column("square_wave_error_max_linear"), loop_zeta)]
+        {
+            "w": _fmt(w, 3),
+            "bw": _fmt(b, 4),
+            "np": _fmt(n1, 4),
+            "h2": _fmt(h2, 4),
+            "sq": _small(s),
+            "lz": _fmt(z, 3),
+        }
+        for w, b, n1, h2, s, z in zip(
+            ws,
+            sw.column("disturbance_bandwidth_rad_s"),
+            sw.column("noise_gain_peak"),
+            sw.column("noise_gain_h2"),
+            sw.column("square_wave_error_max_linear"),
+            loop_zeta,
+        )
+    ]
     data.context["sim_rows"] = [{"w": _fmt(w, 3), "sq": _fmt(s, 3)} for w, s in zip(sim_ws, sims)]
     if simulate_square:
         from .observer_sim import residual_oscillation
@@ -231,10 +334,19 @@ def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ES
         for w in dict.fromkeys(osc_ws):
             g = ESOGains.from_bandwidth(float(w))
             st = stability(tracking_error_model(config, eso=g), lyapunov=False)
-            r = residual_oscillation(g, config, duration=40.0 if quick else 80.0, settle=25.0 if quick else 50.0)
-            osc.append({"w": _fmt(w, 3), "abscissa": _fmt(st.spectral_abscissa, 3), "zeta": _fmt(st.min_damping, 3),
-                        "verdict": st.verdict, "ey": _fmt(r["lateral_error_peak_to_peak_m"], 3),
-                        "om": _fmt(r["yaw_rate_peak_rad_s"], 3)})
+            r = residual_oscillation(
+                g, config, duration=40.0 if quick else 80.0, settle=25.0 if quick else 50.0
+            )
+            osc.append(
+                {
+                    "w": _fmt(w, 3),
+                    "abscissa": _fmt(st.spectral_abscissa, 3),
+                    "zeta": _fmt(st.min_damping, 3),
+                    "verdict": st.verdict,
+                    "ey": _fmt(r["lateral_error_peak_to_peak_m"], 3),
+                    "om": _fmt(r["yaw_rate_peak_rad_s"], 3),
+                }
+            )
         data.context["osc_rows"] = osc
     else:
         data.context["osc_rows"] = []
@@ -246,9 +358,14 @@ def _observer_section(data: _Data, config: Config, analysed: ESOGains, other: ES
             if not g.is_linear:
                 continue
             r = noise_response(g, config)
-            data.context["noise_rows"].append({"label": label, "z2": _fmt(r["z2_error_std"], 3),
-                                               "tau": _fmt(r["torque_std"], 3),
-                                               "pos": _fmt(r["steady_position_error_max_m"] * 1e3, 3)})
+            data.context["noise_rows"].append(
+                {
+                    "label": label,
+                    "z2": _fmt(r["z2_error_std"], 3),
+                    "tau": _fmt(r["torque_std"], 3),
+                    "pos": _fmt(r["steady_position_error_max_m"] * 1e3, 3),
+                }
+            )
     groups = {label: analyse_observer(g).poles for label, g in choices.items()}
     data.figures["eso_poles"] = fq.pole_map_figure(groups, title="ESO error-dynamics poles (per channel)")
 
@@ -258,32 +375,54 @@ def _loop_section(data: _Data, config: Config, analysed: ESOGains, other: ESOGai
     lo = loop_analysis(config, eso=analysed, outer_loop=True)
     lt = loop_analysis(config, eso=analysed, coordinates="torque")
     rows = []
-    for tag, res in (("velocity loop, cut at control acceleration", la),
-                     ("velocity loop, cut at wheel torque", lt),
-                     ("full tracking loop (kinematic loop closed), cut at control acceleration", lo)):
+    for tag, res in (
+        ("velocity loop, cut at control acceleration", la),
+        ("velocity loop, cut at wheel torque", lt),
+        ("full tracking loop (kinematic loop closed), cut at control acceleration", lo),
+    ):
         for c in res.channels:
             d = c.to_dict()
-            rows.append({"loop": tag, "channel": c.channel, "gm": _fmt(d["gain_margin"]),
-                         "gm_db": _fmt(d["gain_margin_db"], 3), "pm": _fmt(d["phase_margin_deg"], 3),
-                         "wgc": _fmt(d["gain_crossover_rad_s"]), "dm": _fmt(d["delay_margin_s"] * 1e3, 3),
-                         "ms": _fmt(d["Ms"]), "mt": _fmt(d["Mt"]), "wbs": _fmt(d["sensitivity_bandwidth_rad_s"]),
-                         "wbt": _fmt(d["bandwidth_rad_s"]), "rhp": d["open_loop_rhp_poles"]})
+            rows.append(
+                {
+                    "loop": tag,
+                    "channel": c.channel,
+                    "gm": _fmt(d["gain_margin"]),
+                    "gm_db": _fmt(d["gain_margin_db"], 3),
+                    "pm": _fmt(d["phase_margin_deg"], 3),
+                    "wgc": _fmt(d["gain_crossover_rad_s"]),
+                    "dm": _fmt(d["delay_margin_s"] * 1e3, 3),
+                    "ms": _fmt(d["Ms"]),
+                    "mt": _fmt(d["Mt"]),
+                    "wbs": _fmt(d["sensitivity_bandwidth_rad_s"]),
+                    "wbt": _fmt(d["bandwidth_rad_s"]),
+                    "rhp": d["open_loop_rhp_poles"],
+                }
+            )
     data.context["loop_rows"] = rows
     data.context["loop_notes"] = list(la.notes)
-    data.summary["loops"] = {"velocity_acceleration": la.to_dict(), "velocity_torque": lt.to_dict(),
-                             "tracking_acceleration": lo.to_dict()}
+    data.summary["loops"] = {
+        "velocity_acceleration": la.to_dict(),
+        "velocity_torque": lt.to_dict(),
+        "tracking_acceleration": lo.to_dict(),
+    }
     w = fq.default_grid(1e-2, 1e4, 1500)
     Ls = {f"L_{c.channel} (velocity)": c.L for c in la.channels}
     Ls.update({f"L_{c.channel} (full loop)": c.L for c in lo.channels})
     margins = {f"L_{c.channel} (velocity)": c.to_dict() for c in la.channels}
     margins.update({f"L_{c.channel} (full loop)": c.to_dict() for c in lo.channels})
-    data.figures["bode"] = fq.bode_figure(Ls, w, title="Loop transfer functions, cut at the plant input",
-                                          margins=margins)
+    data.figures["bode"] = fq.bode_figure(
+        Ls, w, title="Loop transfer functions, cut at the plant input", margins=margins
+    )
     data.figures["nyquist"] = fq.nyquist_figure(Ls, title="Nyquist (zoomed on −1)")
-    data.figures["sensitivity"] = fq.sensitivity_figure({c.channel + " (velocity)": (c.S, c.T) for c in la.channels}
-                                                        | {c.channel + " (full)": (c.S, c.T) for c in lo.channels}, w)
-    data.context["loop_verdict"] = {"verdict": la.closed_loop.verdict,
-                                    "poles": _pole_text(la.closed_loop.eigenvalues)}
+    data.figures["sensitivity"] = fq.sensitivity_figure(
+        {c.channel + " (velocity)": (c.S, c.T) for c in la.channels}
+        | {c.channel + " (full)": (c.S, c.T) for c in lo.channels},
+        w,
+    )
+    data.context["loop_verdict"] = {
+        "verdict": la.closed_loop.verdict,
+        "poles": _pole_text(la.closed_loop.eigenvalues),
+    }
 
 
 def _tracking_section(data: _Data, config: Config, analysed: ESOGains, other: ESOGains) -> None:
@@ -293,43 +432,76 @@ def _tracking_section(data: _Data, config: Config, analysed: ESOGains, other: ES
         lin = kinematic_error_model(kg, v)
         closed = straight_line_kinematic_poles(kg, v)
         st = stability(lin)
-        rows.append({"case": f"line, v_r = {v:g} m/s", "poles": _pole_text(st.eigenvalues),
-                     "closed": _pole_text(closed), "zeta": _fmt(st.min_damping, 3),
-                     "ts": _fmt(st.settling_time_2pct, 3), "verdict": st.verdict,
-                     "lyap": _fmt(st.lyapunov.certified if st.lyapunov else None)})
+        rows.append(
+            {
+                "case": f"line, v_r = {v:g} m/s",
+                "poles": _pole_text(st.eigenvalues),
+                "closed": _pole_text(closed),
+                "zeta": _fmt(st.min_damping, 3),
+                "ts": _fmt(st.settling_time_2pct, 3),
+                "verdict": st.verdict,
+                "lyap": _fmt(st.lyapunov.certified if st.lyapunov else None),
+            }
+        )
     circ = kinematic_error_model(kg, 0.5, 0.25)
     st = stability(circ)
-    rows.append({"case": "circle R = 2 m, v_r = 0.5 m/s (rotating frame)", "poles": _pole_text(st.eigenvalues),
-                 "closed": "—", "zeta": _fmt(st.min_damping, 3), "ts": _fmt(st.settling_time_2pct, 3),
-                 "verdict": st.verdict, "lyap": _fmt(st.lyapunov.certified if st.lyapunov else None)})
+    rows.append(
+        {
+            "case": "circle R = 2 m, v_r = 0.5 m/s (rotating frame)",
+            "poles": _pole_text(st.eigenvalues),
+            "closed": "—",
+            "zeta": _fmt(st.min_damping, 3),
+            "ts": _fmt(st.settling_time_2pct, 3),
+            "verdict": st.verdict,
+            "lyap": _fmt(st.lyapunov.certified if st.lyapunov else None),
+        }
+    )
     data.context["kin_rows"] = rows
     full = {}
     groups = {}
     for label, g in (("analysed ESO", analysed), ("comparison ESO", other)):
         m = tracking_error_model(config, eso=g)
         s = stability(m)
-        full[label] = {"gains": f"β1={_fmt(g.beta1)}, β2={_fmt(g.beta2)}, α={_fmt(g.alpha)}",
-                       "poles": _pole_text(s.eigenvalues), "verdict": s.verdict, "zeta": _fmt(s.min_damping, 3),
-                       "abscissa": _fmt(s.spectral_abscissa), "ts": _fmt(s.settling_time_2pct, 3),
-                       "lyap": _fmt(s.lyapunov.certified if s.lyapunov else None)}
+        full[label] = {
+            "gains": f"β1={_fmt(g.beta1)}, β2={_fmt(g.beta2)}, α={_fmt(g.alpha)}",
+            "poles": _pole_text(s.eigenvalues),
+            "verdict": s.verdict,
+            "zeta": _fmt(s.min_damping, 3),
+            "abscissa": _fmt(s.spectral_abscissa),
+            "ts": _fmt(s.settling_time_2pct, 3),
+            "lyap": _fmt(s.lyapunov.certified if s.lyapunov else None),
+        }
         groups[f"{label}: β1={g.beta1:g}, β2={g.beta2:g}"] = s.eigenvalues
         data.summary.setdefault("tracking_loop", {})[label] = s.to_dict()
-        worst = [stability(tracking_error_model(config, v_ref=0.5, omega_ref=0.25, heading=h, eso=g), lyapunov=False)
-                 for h in np.linspace(0.0, 2 * np.pi, 12, endpoint=False)]
+        worst = [
+            stability(
+                tracking_error_model(config, v_ref=0.5, omega_ref=0.25, heading=h, eso=g), lyapunov=False
+            )
+            for h in np.linspace(0.0, 2 * np.pi, 12, endpoint=False)
+        ]
         full[f"{label}, circle R = 2 m (frozen at 12 headings)"] = {
-            "gains": full[label]["gains"], "poles": "worst case over the headings",
+            "gains": full[label]["gains"],
+            "poles": "worst case over the headings",
             "verdict": "stable" if all(w.stable for w in worst) else "unstable",
             "zeta": _fmt(min(w.min_damping for w in worst), 3),
             "abscissa": _fmt(max(w.spectral_abscissa for w in worst)),
-            "ts": _fmt(max(w.settling_time_2pct for w in worst), 3), "lyap": "—"}
+            "ts": _fmt(max(w.settling_time_2pct for w in worst), 3),
+            "lyap": "—",
+        }
     groups["kinematic loop only"] = kinematic_error_model(kg, 0.5).eigenvalues
     data.context["full_rows"] = full
-    data.figures["loop_poles"] = fq.pole_map_figure(groups, title="Closed tracking loop poles, straight line v_r = 0.5 m/s")
+    data.figures["loop_poles"] = fq.pole_map_figure(
+        groups, title="Closed tracking loop poles, straight line v_r = 0.5 m/s"
+    )
     data.summary["kinematic_line_poles"] = kinematic_error_model(kg, 0.5).eigenvalues
 
 
-def build_report_data(config: Config | None = None, eso: str | ESOGains = "paper", quick: bool = False,
-                      simulate_square: bool = True) -> _Data:
+def build_report_data(
+    config: Config | None = None,
+    eso: str | ESOGains = "paper",
+    quick: bool = False,
+    simulate_square: bool = True,
+) -> _Data:
     """Run all studies; returns the template context, the figures and the key numbers."""
     config = config or default_config()
     analysed = eso_choice(eso, config)
@@ -338,41 +510,85 @@ def build_report_data(config: Config | None = None, eso: str | ESOGains = "paper
     other = rec.gains if analysed == ESOGains.paper() else ESOGains.paper()
     data = _Data()
     data.context["config"] = config_to_dict(cfg)
-    data.context["analysed"] = {"beta1": _fmt(analysed.beta1), "beta2": _fmt(analysed.beta2),
-                                "alpha": _fmt(analysed.alpha), "delta": _fmt(analysed.delta)}
+    data.context["analysed"] = {
+        "beta1": _fmt(analysed.beta1),
+        "beta2": _fmt(analysed.beta2),
+        "alpha": _fmt(analysed.alpha),
+        "delta": _fmt(analysed.delta),
+    }
     data.context["other"] = {"beta1": _fmt(other.beta1), "beta2": _fmt(other.beta2)}
     _tracking_section(data, cfg, analysed, other)
     _loop_section(data, cfg, analysed, other)
     _observer_section(data, cfg, analysed, other, quick, simulate_square, rec)
     verdict = data.summary["tracking_loop"]["analysed ESO"]["verdict"]
     vel = data.summary["loops"]["velocity_acceleration"]
-    data.summary.update({"stable": verdict == "stable", "verdict": verdict,
-                         "eso": {"beta1": analysed.beta1, "beta2": analysed.beta2, "alpha": analysed.alpha,
-                                 "delta": analysed.delta},
-                         "margins": {ch: {k: d[k] for k in ("gain_margin", "phase_margin_deg", "delay_margin_s",
-                                                            "Ms", "Mt", "bandwidth_rad_s")}
-                                     for ch, d in vel["channels"].items()}})
+    data.summary.update(
+        {
+            "stable": verdict == "stable",
+            "verdict": verdict,
+            "eso": {
+                "beta1": analysed.beta1,
+                "beta2": analysed.beta2,
+                "alpha": analysed.alpha,
+                "delta": analysed.delta,
+            },
+            "margins": {
+                ch: {
+                    k: d[k]
+                    for k in (
+                        "gain_margin",
+                        "phase_margin_deg",
+                        "delay_margin_s",
+                        "Ms",
+                        "Mt",
+                        "bandwidth_rad_s",
+                    )
+                }
+                for ch, d in vel["channels"].items()
+            },
+        }
+    )
     tl = data.summary["tracking_loop"]["analysed ESO"]
     data.context["headline"] = {
-        "verdict": verdict, "abscissa": _fmt(tl["spectral_abscissa"]), "zeta": _fmt(tl["min_damping"], 3),
-        "channels": [{"name": ch, "pm": _fmt(d["phase_margin_deg"], 3), "gm": _fmt(d["gain_margin"]),
-                      "dm": _fmt(d["delay_margin_s"] * 1e3, 3), "ms": _fmt(d["Ms"], 3), "mt": _fmt(d["Mt"], 3),
-                      "wgc": _fmt(d["gain_crossover_rad_s"], 3)} for ch, d in vel["channels"].items()]}
+        "verdict": verdict,
+        "abscissa": _fmt(tl["spectral_abscissa"]),
+        "zeta": _fmt(tl["min_damping"], 3),
+        "channels": [
+            {
+                "name": ch,
+                "pm": _fmt(d["phase_margin_deg"], 3),
+                "gm": _fmt(d["gain_margin"]),
+                "dm": _fmt(d["delay_margin_s"] * 1e3, 3),
+                "ms": _fmt(d["Ms"], 3),
+                "mt": _fmt(d["Mt"], 3),
+                "wgc": _fmt(d["gain_crossover_rad_s"], 3),
+            }
+            for ch, d in vel["channels"].items()
+        ],
+    }
     return data
 
 
 def _render(context: dict[str, Any]) -> str:
     import jinja2
 
-    env = jinja2.Environment(loader=jinja2.PackageLoader("dmeda_ctrl.analysis", "templates"),
-                             autoescape=jinja2.select_autoescape(["html", "j2"]),
-                             undefined=jinja2.StrictUndefined)
+    env = jinja2.Environment(
+        loader=jinja2.PackageLoader("dmeda_ctrl.analysis", "templates"),
+        autoescape=jinja2.select_autoescape(["html", "j2"]),
+        undefined=jinja2.StrictUndefined,
+    )
     return env.get_template("report.html.j2").render(**context)
 
 
-def write_report(out_dir: str | os.PathLike[str], config: Config | None = None, eso: str | ESOGains = "paper",
-                 quick: bool = False, png: bool = False, simulate_square: bool = True,
-                 svg: bool = False) -> ReportResult:
+def write_report(
+    out_dir: str | os.PathLike[str],
+    config: Config | None = None,
+    eso: str | ESOGains = "paper",
+    quick: bool = False,
+    png: bool = False,
+    simulate_square: bool = True,
+    svg: bool = False,
+) -> ReportResult:
     """Write ``report.html`` (self-contained) and ``summary.json`` into *out_dir*.
 
     Parameters
@@ -398,9 +614,15 @@ def write_report(out_dir: str | os.PathLike[str], config: Config | None = None, 
     data = build_report_data(config, eso, quick, simulate_square)
     dpi = 80 if quick else 110
     pngs = {name: fq.figure_png(fig, dpi=dpi) for name, fig in data.figures.items()}
-    images = {name: "data:image/png;base64," + base64.b64encode(b).decode("ascii") for name, b in pngs.items()}
-    ctx = dict(data.context, images=images, generated=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
-               quick=quick)
+    images = {
+        name: "data:image/png;base64," + base64.b64encode(b).decode("ascii") for name, b in pngs.items()
+    }
+    ctx = dict(
+        data.context,
+        images=images,
+        generated=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+        quick=quick,
+    )
     html = _render(ctx)
     files = [atomic_write_text(out / "report.html", html)]
     files.append(atomic_write_text(out / "summary.json", dumps_json(data.summary, indent=1)))
@@ -410,4 +632,6 @@ def write_report(out_dir: str | os.PathLike[str], config: Config | None = None, 
     if svg:
         for name, fig in data.figures.items():
             files.append(atomic_write_bytes(out / f"{name}.svg", fq.figure_svg(fig)))
-    return ReportResult(html=files[0], files=tuple(files), summary=data.summary, seconds=time.perf_counter() - t0)
+    return ReportResult(
+        html=files[0], files=tuple(files), summary=data.summary, seconds=time.perf_counter() - t0
+    )

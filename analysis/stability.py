@@ -62,8 +62,11 @@ class LyapunovResult:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-dict form (without P)."""
-        return {"min_eigenvalue_P": self.min_eigenvalue, "certified": self.certified,
-                "residual": self.residual}
+        return {
+            "min_eigenvalue_P": self.min_eigenvalue,
+            "certified": self.certified,
+            "residual": self.residual,
+        }
 
 
 def lyapunov_check(A: Any, Q: np.ndarray | None = None) -> LyapunovResult:
@@ -130,18 +133,32 @@ class StabilityResult:
 
     def modes(self) -> list[dict[str, float]]:
         """One row per eigenvalue (for tables)."""
-        return [{"real": float(l.real), "imag": float(l.imag), "natural_frequency_rad_s": float(w),
-                 "damping": float(z), "time_constant_s": float(t)}
-                for l, w, z, t in zip(self.eigenvalues, self.natural_frequencies,
-                                      self.damping_ratios, self.time_constants)]
+        return [
+            {
+                "real": float(l.real),
+                "imag": float(l.imag),
+                "natural_frequency_rad_s": float(w),
+                "damping": float(z),
+                "time_constant_s": float(t),
+            }
+            for l, w, z, t in zip(
+                self.eigenvalues, self.natural_frequencies, self.damping_ratios, self.time_constants
+            )
+        ]
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-dict form."""
-        out = {"stable": self.stable, "verdict": self.verdict,
-               "poles": [[float(l.real), float(l.imag)] for l in self.eigenvalues],
-               "damping": self.damping_ratios, "natural_frequencies_rad_s": self.natural_frequencies,
-               "time_constants_s": self.time_constants, "spectral_abscissa": self.spectral_abscissa,
-               "settling_time_2pct_s": self.settling_time_2pct, "min_damping": self.min_damping}
+        out = {
+            "stable": self.stable,
+            "verdict": self.verdict,
+            "poles": [[float(l.real), float(l.imag)] for l in self.eigenvalues],
+            "damping": self.damping_ratios,
+            "natural_frequencies_rad_s": self.natural_frequencies,
+            "time_constants_s": self.time_constants,
+            "spectral_abscissa": self.spectral_abscissa,
+            "settling_time_2pct_s": self.settling_time_2pct,
+            "min_damping": self.min_damping,
+        }
         if self.lyapunov is not None:
             out["lyapunov"] = self.lyapunov.to_dict()
         return out
@@ -186,6 +203,15 @@ def stability(model: Any, tol: float = 1e-9, lyapunov: bool = True) -> Stability
     else:  # no quadratic Lyapunov function exists for a non-Hurwitz A
         lyap = LyapunovResult(P=None, min_eigenvalue=math.nan, certified=False, residual=math.inf)
     names = tuple(getattr(model, "state_names", ()) or ())
-    return StabilityResult(eigenvalues=ev, natural_frequencies=mag, damping_ratios=zeta, time_constants=tc,
-                           verdict=verdict, spectral_abscissa=sa, settling_time_2pct=settle,
-                           min_damping=min_damping, lyapunov=lyap, state_names=names)
+    return StabilityResult(
+        eigenvalues=ev,
+        natural_frequencies=mag,
+        damping_ratios=zeta,
+        time_constants=tc,
+        verdict=verdict,
+        spectral_abscissa=sa,
+        settling_time_2pct=settle,
+        min_damping=min_damping,
+        lyapunov=lyap,
+        state_names=names,
+    )

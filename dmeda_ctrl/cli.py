@@ -43,25 +43,37 @@ EXIT_USAGE = 2
 class ArgumentParser(argparse.ArgumentParser):
     """ArgumentParser whose errors are a single line on stderr and exit status 2."""
 
-    def error(self, message: str) -> NoReturn:  # noqa: D102 - argparse API
+    def error(self, message: str) -> NoReturn:
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 
 def _common_options() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
-                        help="show tracebacks and progress details")
-    common.add_argument("--config", metavar="FILE", default=argparse.SUPPRESS,
-                        help="TOML configuration file (sections robot, kinematic, dynamic, eso)")
+    common.add_argument(
+        "-v",
+        "--verbose",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help="show tracebacks and progress details",
+    )
+    common.add_argument(
+        "--config",
+        metavar="FILE",
+        default=argparse.SUPPRESS,
+        help="TOML configuration file (sections robot, kinematic, dynamic, eso)",
+    )
     return common
 
 
 def build_parser() -> ArgumentParser:
     """Build the full ``dmeda`` parser with every registered subcommand."""
     common = _common_options()
-    parser = ArgumentParser(prog="dmeda", parents=[common],
-                            description="dmeda_ctrl: DE-MMACO planning, ESO-based tracking control, "
-                                        "analysis, FMU co-simulation and paper reproduction.")
+    parser = ArgumentParser(
+        prog="dmeda",
+        parents=[common],
+        description="dmeda_ctrl: DE-MMACO planning, ESO-based tracking control, "
+        "analysis, FMU co-simulation and paper reproduction.",
+    )
     parser.add_argument("--version", action="version", version=f"dmeda {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=ArgumentParser)
     sub.required = True
@@ -72,8 +84,9 @@ def build_parser() -> ArgumentParser:
     return parser
 
 
-def emit(args: argparse.Namespace, payload: Mapping[str, Any],
-         text: str | Callable[[], str] | None = None) -> None:
+def emit(
+    args: argparse.Namespace, payload: Mapping[str, Any], text: str | Callable[[], str] | None = None
+) -> None:
     """Report *payload*: one JSON object on stdout with ``--json``, else *text*.
 
     Parameters

@@ -123,8 +123,15 @@ class RobotParameters:
         -------
         list of float
         """
-        return [self.mass, self.inertia, self.wheel_radius, self.track_width,
-                *self.friction, *self.disturbance, self.friction_smoothing]
+        return [
+            self.mass,
+            self.inertia,
+            self.wheel_radius,
+            self.track_width,
+            *self.friction,
+            *self.disturbance,
+            self.friction_smoothing,
+        ]
 
     def layout(self) -> Layout:
         """The plant parameter layout with this instance's values as defaults.
@@ -151,30 +158,38 @@ class RobotParameters:
         RobotParameters
         """
         d = ROBOT_PARAMETER_LAYOUT.as_dict(values)
-        return cls(mass=d["mass"], inertia=d["inertia"], wheel_radius=d["wheel_radius"],
-                   track_width=d["track_width"],
-                   friction=(d["friction_x"], d["friction_y"], d["friction_theta"]),
-                   disturbance=(d["disturbance_x"], d["disturbance_y"], d["disturbance_theta"]),
-                   friction_smoothing=d["friction_smoothing"], com_offset=com_offset)
+        return cls(
+            mass=d["mass"],
+            inertia=d["inertia"],
+            wheel_radius=d["wheel_radius"],
+            track_width=d["track_width"],
+            friction=(d["friction_x"], d["friction_y"], d["friction_theta"]),
+            disturbance=(d["disturbance_x"], d["disturbance_y"], d["disturbance_theta"]),
+            friction_smoothing=d["friction_smoothing"],
+            com_offset=com_offset,
+        )
 
     #: Names of the entries of :meth:`as_vector` (also the plant FMU parameter names).
     PARAMETER_NAMES: ClassVar[tuple[str, ...]]
 
 
 #: The plant parameter vector ``p``: names, units, descriptions, paper defaults.
-ROBOT_PARAMETER_LAYOUT = layout("p", [
-    ("mass", "kg", "robot mass m", 20.0),
-    ("inertia", "kg.m2", "yaw inertia I", 0.8),
-    ("wheel_radius", "m", "wheel radius r", 0.04),
-    ("track_width", "m", "distance b between the wheels", 0.25),
-    ("friction_x", "N", "Coulomb friction level along x", 2.1),
-    ("friction_y", "N", "Coulomb friction level along y", 1.4),
-    ("friction_theta", "N.m", "Coulomb friction level in yaw", 2.0),
-    ("disturbance_x", "N", "constant external disturbance along x", 5.0),
-    ("disturbance_y", "N", "constant external disturbance along y", 3.3),
-    ("disturbance_theta", "N.m", "constant external disturbance torque", 4.5),
-    ("friction_smoothing", "m/s", "velocity scale v_s of the tanh friction law", 0.01),
-])
+ROBOT_PARAMETER_LAYOUT = layout(
+    "p",
+    [
+        ("mass", "kg", "robot mass m", 20.0),
+        ("inertia", "kg.m2", "yaw inertia I", 0.8),
+        ("wheel_radius", "m", "wheel radius r", 0.04),
+        ("track_width", "m", "distance b between the wheels", 0.25),
+        ("friction_x", "N", "Coulomb friction level along x", 2.1),
+        ("friction_y", "N", "Coulomb friction level along y", 1.4),
+        ("friction_theta", "N.m", "Coulomb friction level in yaw", 2.0),
+        ("disturbance_x", "N", "constant external disturbance along x", 5.0),
+        ("disturbance_y", "N", "constant external disturbance along y", 3.3),
+        ("disturbance_theta", "N.m", "constant external disturbance torque", 4.5),
+        ("friction_smoothing", "m/s", "velocity scale v_s of the tanh friction law", 0.01),
+    ],
+)
 RobotParameters.PARAMETER_NAMES = ROBOT_PARAMETER_LAYOUT.names
 
 
@@ -236,7 +251,7 @@ class ESOGains:
     """
 
     beta1: float = 2.0 * RECOMMENDED_ESO_BANDWIDTH
-    beta2: float = RECOMMENDED_ESO_BANDWIDTH ** 2
+    beta2: float = RECOMMENDED_ESO_BANDWIDTH**2
     alpha: float = 1.0
     delta: float = 0.01
 
@@ -247,13 +262,13 @@ class ESOGains:
         object.__setattr__(self, "delta", require_positive("delta", self.delta))
 
     @classmethod
-    def from_bandwidth(cls, omega_o: float, alpha: float = 1.0, delta: float = 0.01) -> "ESOGains":
+    def from_bandwidth(cls, omega_o: float, alpha: float = 1.0, delta: float = 0.01) -> ESOGains:
         """Gains β1 = 2ω_o, β2 = ω_o² (double observer pole at −ω_o, Gao 2003)."""
         w = require_positive("eso bandwidth", omega_o)
         return cls(beta1=2.0 * w, beta2=w * w, alpha=alpha, delta=delta)
 
     @classmethod
-    def paper(cls) -> "ESOGains":
+    def paper(cls) -> ESOGains:
         """The paper's gains b0 = −160, bt = −110, i.e. β1 = 160, β2 = 110."""
         return cls(beta1=160.0, beta2=110.0)
 
@@ -278,8 +293,7 @@ class Config:
     eso: ESOGains = field(default_factory=ESOGains)
 
 
-_SECTIONS = {"robot": RobotParameters, "kinematic": KinematicGains,
-             "dynamic": DynamicGains, "eso": ESOGains}
+_SECTIONS = {"robot": RobotParameters, "kinematic": KinematicGains, "dynamic": DynamicGains, "eso": ESOGains}
 
 
 def default_config() -> Config:

@@ -15,8 +15,11 @@ __all__ = [
     "ReferenceFileError",
     "ModelError",
     "AnalysisError",
+    "OutputPathError",
+    "LimitError",
     "PlanningError",
     "SimulationError",
+    "DivergenceError",
     "FMUError",
     "FMUInputError",
     "BenchmarkError",
@@ -48,12 +51,37 @@ class AnalysisError(DmedaError, ValueError):
     """An analysis request is ill-posed (empty sweep, negative gains, ...)."""
 
 
+class OutputPathError(DmedaError, ValueError):
+    """An output path may not be written (user data, the current folder, one of the inputs)."""
+
+
+class LimitError(DmedaError, ValueError):
+    """A request exceeds a resource limit (samples, cells, bytes); the message names the limit."""
+
+
 class PlanningError(DmedaError, RuntimeError):
     """A planner failed for a reason other than an unreachable goal."""
 
 
 class SimulationError(DmedaError, RuntimeError):
     """An integration failed or diverged."""
+
+
+class DivergenceError(SimulationError):
+    """A simulation diverged or produced invalid numbers; nothing of it may be reported as a result.
+
+    Attributes
+    ----------
+    t : float or None
+        Time [s] at which the run was found invalid.
+    reason : str
+        What was detected.
+    """
+
+    def __init__(self, message: str, t: float | None = None, reason: str = "") -> None:
+        super().__init__(message)
+        self.t = t
+        self.reason = reason or message
 
 
 class FMUError(DmedaError, RuntimeError):

@@ -8,6 +8,7 @@ as a whole (:func:`atomic_directory`).
 from __future__ import annotations
 
 import contextlib
+import datetime
 import json
 import math
 import os
@@ -20,34 +21,17 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError
-
-#: Largest input file (map, reference, config, JSON) read whole, in bytes; raise it with the
-#: environment variable ``DMEDA_MAX_INPUT_BYTES``.
-DEFAULT_MAX_INPUT_BYTES = 256 * 2**20
+from ._version import __version__
+from .errors import ConfigError, OutputPathError
+from .limits import LIMITS, limit_value
 
 
-def max_input_bytes() -> int:
-    """The input-file size limit: ``$DMEDA_MAX_INPUT_BYTES`` or :data:`DEFAULT_MAX_INPUT_BYTES`.
-
-    Returns
-    -------
-    int
-    """
-    env = os.environ.get("DMEDA_MAX_INPUT_BYTES")
-    if env is None:
-        return DEFAULT_MAX_INPUT_BYTES
-    try:
-        value = int(env)
-    except ValueError:
-        raise ConfigError(f"DMEDA_MAX_INPUT_BYTES must be an integer number of bytes, got {env!r}") from None
-    if value < 1:
-        raise ConfigError(f"DMEDA_MAX_INPUT_BYTES must be >= 1, got {env!r}")
-    return value
-
-
-def read_bytes_file(path: str | os.PathLike[str], what: str = "file",
-                    error: type[Exception] = ConfigError, limit: int | None = None) -> bytes:
+def read_bytes_file(
+    path: str | os.PathLike[str],
+    what: str = "file",
+    error: type[Exception] = ConfigError,
+    limit: int | None = None,
+) -> bytes:
     """Read a whole input file, refusing non-regular files and files over the size limit.
 
     Parameters
@@ -59,13 +43,13 @@ def read_bytes_file(path: str | os.PathLike[str], what: str = "file",
     error : type of Exception
         Raised for a missing, special, unreadable or too large file.
     limit : int, optional
-        Size limit in bytes (default :func:`max_input_bytes`).
+        Size limit in bytes (default: the ``input_bytes`` limit of :mod:`dmeda_ctrl.limits`).
 
     Returns
     -------
     bytes
     """
-    limit = max_input_bytes() if limit is None else int(limit)
+    limit = limit_value("input_bytes") if limit is None else int(limit)
     name = os.fspath(path)
     try:
         info = os.stat(name)
@@ -76,7 +60,7 @@ def read_bytes_file(path: str | os.PathLike[str], what: str = "file",
     if not stat.S_ISREG(info.st_mode):
         kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
         raise error(f"{what} {name!r} is {kind}")
-    hint = "set DMEDA_MAX_INPUT_BYTES to raise the limit"
+    hint = f"set {LIMITS['input_bytes'].variable} to raise the limit"
     if info.st_size > limit:
         raise error(f"{what} {name!r} has {info.st_size} bytes, more than the limit of {limit} ({hint})")
     try:
@@ -89,8 +73,12 @@ def read_bytes_file(path: str | os.PathLike[str], what: str = "file",
     return data
 
 
-def read_text_file(path: str | os.PathLike[str], what: str = "file",
-                   error: type[Exception] = ConfigError, limit: int | None = None) -> str:
+def read_text_file(
+    path: str | os.PathLike[str],
+    what: str = "file",
+    error: type[Exception] = ConfigError,
+    limit: int | None = None,
+) -> str:
     """:func:`read_bytes_file` decoded as UTF-8 (an undecodable file raises *error*).
 
     Parameters
@@ -122,14 +110,15 @@ def _umask() -> int:
 
 
 __all__ = [
-    "DEFAULT_MAX_INPUT_BYTES",
-    "max_input_bytes",
     "read_bytes_file",
     "read_text_file",
     "atomic_write_text",
     "atomic_write_bytes",
     "atomic_path",
     "atomic_directory",
+    "OUTPUT_MARKER",
+    "check_output_directory",
+    "output_directory",
     "to_jsonable",
     "dumps_json",
 ]
@@ -143,8 +132,9 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix or target.suffix or ".tmp",
-                               dir=target.parent)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{target.name}.", suffix=suffix or target.suffix or ".tmp", dir=target.parent
+    )
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -168,12 +158,116 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, encoding: str = "
     return atomic_write_bytes(path, text.encode(encoding))
 
 
+#: File written into every output folder; a folder holding it may be replaced with ``force``.
+OUTPUT_MARKER = ".dmeda-output.json"
+
+
+def check_output_directory(path: str | os.PathLike[str], force: bool = False) -> Path:
+    """Refuse an output folder the toolbox may not write; return its resolved path.
+
+    The rule: a missing or empty folder is written; a folder holding :data:`OUTPUT_MARKER`
+    (earlier dmeda output) is replaced only with *force*; anything else — a non-empty
+    folder without the marker, the current folder or one of its ancestors, the home folder,
+    ``/``, an existing file — is refused, with or without *force*.
+
+    Parameters
+    ----------
+    path : path-like
+        The requested output folder.
+    force : bool
+        Allow replacing earlier dmeda output.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    OutputPathError
+        With a one-line reason naming *path*.
+    """
+    name = os.fspath(path)
+    target = Path(path).expanduser().resolve()
+    cwd = Path.cwd().resolve()
+    if target == Path(target.anchor) or target == Path.home().resolve():
+        raise OutputPathError(f"refusing to write into {name!r}: it is the root or home folder")
+    if target == cwd or target in cwd.parents:
+        raise OutputPathError(
+            f"refusing to write into {name!r}: it is the current folder or one of "
+            "its parents; choose a new folder"
+        )
+    if target.exists() and not target.is_dir():
+        raise OutputPathError(f"output folder {name!r} exists and is not a folder")
+    if target.is_dir() and any(target.iterdir()):
+        if not (target / OUTPUT_MARKER).is_file():
+            raise OutputPathError(
+                f"output folder {name!r} is not empty and was not written by dmeda; "
+                "choose a new or empty folder"
+            )
+        if not force:
+            raise OutputPathError(
+                f"output folder {name!r} holds earlier dmeda output; pass --force to replace it"
+            )
+    return target
+
+
+@contextlib.contextmanager
+def output_directory(
+    path: str | os.PathLike[str], command: str, force: bool = False, meta: dict[str, Any] | None = None
+) -> Iterator[Path]:
+    """Build an output folder in a temporary sibling and move it into place on success.
+
+    :func:`check_output_directory` decides whether *path* may be written (before any work).
+    The folder receives :data:`OUTPUT_MARKER` (command, version, time, *meta*).  If the
+    block raises, the temporary folder is deleted and *path* is untouched.
+
+    Parameters
+    ----------
+    path : path-like
+        Output folder.
+    command : str
+        What wrote it (``"dmeda demo"``...), recorded in the marker.
+    force : bool
+        Replace earlier dmeda output.
+    meta : dict, optional
+        More fields for the marker.
+
+    Yields
+    ------
+    Path
+        The temporary folder to write into.
+    """
+    target = check_output_directory(path, force)
+    marker = {
+        "command": command,
+        "version": __version__,
+        "time": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        **(meta or {}),
+    }
+    with atomic_directory(target) as tmp:
+        yield tmp
+        atomic_write_text(tmp / OUTPUT_MARKER, dumps_json(marker, indent=2) + "\n")
+
+
 @contextlib.contextmanager
 def atomic_directory(path: str | os.PathLike[str], overwrite: bool = True) -> Iterator[Path]:
-    """Yield a temporary folder that replaces *path* when the block succeeds.
+    """Yield a temporary folder that replaces *path* when the block succeeds (low level).
 
+    Commands use :func:`output_directory`, which adds the rule of what may be replaced.
     If the block raises, the temporary folder is deleted and *path* is left untouched.
     With ``overwrite=False`` an existing non-empty *path* raises :class:`FileExistsError`.
+
+    Parameters
+    ----------
+    path : path-like
+        Output folder.
+    overwrite : bool
+        Replace an existing non-empty folder.
+
+    Yields
+    ------
+    Path
+        The temporary folder.
     """
     target = Path(path).resolve()
     if target.exists() and not target.is_dir():
@@ -181,7 +275,7 @@ def atomic_directory(path: str | os.PathLike[str], overwrite: bool = True) -> It
     if target.exists() and any(target.iterdir()) and not overwrite:
         raise FileExistsError(f"output folder is not empty: {target}")
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.dmeda-tmp-{os.getpid()}-", dir=target.parent))
     try:
         yield tmp
     except BaseException:
@@ -190,7 +284,7 @@ def atomic_directory(path: str | os.PathLike[str], overwrite: bool = True) -> It
     os.chmod(tmp, 0o777 & ~_umask())
     old = None
     if target.exists():
-        old = target.with_name(f".{target.name}.old-{os.getpid()}")
+        old = target.with_name(f".{target.name}.dmeda-old-{os.getpid()}")
         os.replace(target, old)
     try:
         os.replace(tmp, target)

@@ -350,15 +350,17 @@ class Layout:
     def _full(self, values: Sequence[float] | np.ndarray, what: str) -> np.ndarray:
         vec = np.asarray(values, dtype=float).ravel()
         if vec.size != self.size:
-            raise ModelError(f"{self.name} {what} must have {self.size} entries "
-                             f"({', '.join(self.names)}), got {vec.size}")
+            raise ModelError(
+                f"{self.name} {what} must have {self.size} entries ({', '.join(self.names)}), got {vec.size}"
+            )
         if not np.all(np.isfinite(vec)):
             bad = self.names[int(np.flatnonzero(~np.isfinite(vec))[0])]
             raise ModelError(f"{self.title} {bad!r} must be finite")
         return vec
 
-    def vector(self, values: Mapping[str, float] | None = None, base: Sequence[float] | None = None,
-               **named: float) -> np.ndarray:
+    def vector(
+        self, values: Mapping[str, float] | None = None, base: Sequence[float] | None = None, **named: float
+    ) -> np.ndarray:
         """A float vector: *base* (default :attr:`defaults`) with named entries replaced.
 
         Parameters

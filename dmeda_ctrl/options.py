@@ -58,13 +58,12 @@ def check_unknown(given: Iterable[str], valid: Iterable[str], where: str) -> Non
         if name not in valid:
             close = difflib.get_close_matches(name, valid, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ConfigError(
-                f"unknown option {name!r} in {where}{hint} valid names: {', '.join(valid)}"
-            )
+            raise ConfigError(f"unknown option {name!r} in {where}{hint} valid names: {', '.join(valid)}")
 
 
-def from_mapping(cls: type[T], mapping: Mapping[str, Any] | None = None, where: str | None = None,
-                 **overrides: Any) -> T:
+def from_mapping(
+    cls: type[T], mapping: Mapping[str, Any] | None = None, where: str | None = None, **overrides: Any
+) -> T:
     """Build dataclass *cls* from *mapping* plus keyword *overrides*.
 
     Unknown keys raise :class:`ConfigError` naming the valid fields.
@@ -159,8 +158,15 @@ def require_nonnegative(name: str, value: Any, error: type[Exception] = ConfigEr
     return out
 
 
-def require_in_range(name: str, value: Any, low: float, high: float, low_open: bool = False,
-                     high_open: bool = False, error: type[Exception] = ConfigError) -> float:
+def require_in_range(
+    name: str,
+    value: Any,
+    low: float,
+    high: float,
+    low_open: bool = False,
+    high_open: bool = False,
+    error: type[Exception] = ConfigError,
+) -> float:
     """Return *value* as a float inside [low, high] (ends optionally open).
 
     Parameters
@@ -190,8 +196,13 @@ def require_in_range(name: str, value: Any, low: float, high: float, low_open: b
     return out
 
 
-def require_int(name: str, value: Any, low: int | None = None, high: int | None = None,
-                error: type[Exception] = ConfigError) -> int:
+def require_int(
+    name: str,
+    value: Any,
+    low: int | None = None,
+    high: int | None = None,
+    error: type[Exception] = ConfigError,
+) -> int:
     """Return *value* as an int inside [low, high] (either bound optional).
 
     Booleans and non-integral numbers are refused.
@@ -242,8 +253,9 @@ def require_bool(name: str, value: Any, error: type[Exception] = ConfigError) ->
     return bool(value)
 
 
-def require_choice(name: str, value: Any, choices: Iterable[str],
-                   error: type[Exception] = ConfigError) -> str:
+def require_choice(
+    name: str, value: Any, choices: Iterable[str], error: type[Exception] = ConfigError
+) -> str:
     """Return *value* if it is one of *choices*, else raise with a "did you mean".
 
     Parameters
@@ -269,8 +281,9 @@ def require_choice(name: str, value: Any, choices: Iterable[str],
     raise error(f"{name} must be one of {', '.join(valid)}, got {value!r}{hint}")
 
 
-def as_float_tuple(name: str, value: Any, length: int, nonnegative: bool = False,
-                   error: type[Exception] = ConfigError) -> tuple[float, ...]:
+def as_float_tuple(
+    name: str, value: Any, length: int, nonnegative: bool = False, error: type[Exception] = ConfigError
+) -> tuple[float, ...]:
     """Return *value* as a tuple of *length* finite floats (a scalar is repeated).
 
     Parameters

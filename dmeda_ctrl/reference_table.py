@@ -48,15 +48,18 @@ __all__ = [
 ]
 
 #: The reference vector: names, units, meaning.
-REFERENCE_LAYOUT = layout("ref", [
-    ("x_r", "m", "reference x"),
-    ("y_r", "m", "reference y"),
-    ("theta_r", "rad", "reference heading"),
-    ("v_r", "m/s", "reference forward velocity"),
-    ("omega_r", "rad/s", "reference yaw rate"),
-    ("dv_r", "m/s2", "reference forward acceleration"),
-    ("domega_r", "rad/s2", "reference yaw acceleration"),
-])
+REFERENCE_LAYOUT = layout(
+    "ref",
+    [
+        ("x_r", "m", "reference x"),
+        ("y_r", "m", "reference y"),
+        ("theta_r", "rad", "reference heading"),
+        ("v_r", "m/s", "reference forward velocity"),
+        ("omega_r", "rad/s", "reference yaw rate"),
+        ("dv_r", "m/s2", "reference forward acceleration"),
+        ("domega_r", "rad/s2", "reference yaw acceleration"),
+    ],
+)
 #: Names of the 7 entries of the reference vector.
 REFERENCE_NAMES = REFERENCE_LAYOUT.names
 REFERENCE_FORMAT = "dmeda-reference"
@@ -114,7 +117,8 @@ def _check_series(series: Mapping[str, np.ndarray]) -> None:
         i = int(bad[0]) + 1
         raise ReferenceFileError(
             f"reference time 't' must be strictly increasing: t[{i}] = {series['t'][i]!r} "
-            f"<= t[{i - 1}] = {series['t'][i - 1]!r} (index {i})")
+            f"<= t[{i - 1}] = {series['t'][i - 1]!r} (index {i})"
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,8 +200,12 @@ class ReferenceTable:
         -------
         dict
         """
-        return {"format": REFERENCE_FORMAT, "version": 1,
-                **{k: v.tolist() for k, v in self.series().items()}, "meta": dict(self.meta)}
+        return {
+            "format": REFERENCE_FORMAT,
+            "version": 1,
+            **{k: v.tolist() for k, v in self.series().items()},
+            "meta": dict(self.meta),
+        }
 
     @classmethod
     def from_mapping(cls, data: Any, where: str = "reference table") -> ReferenceTable:
@@ -223,22 +231,30 @@ class ReferenceTable:
             raise ReferenceFileError(f"{where}: top level must be a JSON object")
         for key in data:
             if key not in TABLE_KEYS:
-                raise ReferenceFileError(f"{where}: unknown field {key!r}{suggest(str(key), TABLE_KEYS)} "
-                                         f"valid fields: {', '.join(TABLE_KEYS)}")
+                raise ReferenceFileError(
+                    f"{where}: unknown field {key!r}{suggest(str(key), TABLE_KEYS)} "
+                    f"valid fields: {', '.join(TABLE_KEYS)}"
+                )
         missing = [k for k in REQUIRED_KEYS if k not in data]
         if missing:
             raise ReferenceFileError(f"{where}: missing field(s) {', '.join(map(repr, missing))}")
         if "format" in data and data["format"] != REFERENCE_FORMAT:
-            raise ReferenceFileError(f"{where}: field 'format' must be {REFERENCE_FORMAT!r}, "
-                                     f"got {data['format']!r}")
+            raise ReferenceFileError(
+                f"{where}: field 'format' must be {REFERENCE_FORMAT!r}, got {data['format']!r}"
+            )
         if "version" in data and data["version"] != 1:
             raise ReferenceFileError(f"{where}: unsupported version {data['version']!r} (expected 1)")
         meta = data.get("meta")
         if meta is not None and not isinstance(meta, Mapping):
             raise ReferenceFileError(f"{where}: field 'meta' must be an object")
         try:
-            return cls(*(data[k] for k in REQUIRED_KEYS), dv=data.get("dv"), domega=data.get("domega"),
-                       meta=meta or {}, name=str((meta or {}).get("name", "table")))
+            return cls(
+                *(data[k] for k in REQUIRED_KEYS),
+                dv=data.get("dv"),
+                domega=data.get("domega"),
+                meta=meta or {},
+                name=str((meta or {}).get("name", "table")),
+            )
         except ReferenceFileError as exc:
             raise ReferenceFileError(f"{where}: {exc}") from exc
 
@@ -261,11 +277,13 @@ class ReferenceTable:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
-            raise ReferenceFileError(f"reference file {str(path)!r} is not valid JSON: {exc.msg} "
-                                     f"at line {exc.lineno}") from exc
+            raise ReferenceFileError(
+                f"reference file {str(path)!r} is not valid JSON: {exc.msg} at line {exc.lineno}"
+            ) from exc
         except RecursionError as exc:
-            raise ReferenceFileError(f"reference file {str(path)!r} is not valid JSON: "
-                                     "nested too deeply") from exc
+            raise ReferenceFileError(
+                f"reference file {str(path)!r} is not valid JSON: nested too deeply"
+            ) from exc
         table = cls.from_mapping(data, where=f"reference file {str(path)!r}")
         if table.name == "table":
             object.__setattr__(table, "name", path.stem)

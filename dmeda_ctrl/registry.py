@@ -80,8 +80,7 @@ class Registry(Generic[T]):
         Match names after :func:`normalise` (default True).
     """
 
-    def __init__(self, kind: str, error: type[Exception] = ConfigError,
-                 normalise_names: bool = True) -> None:
+    def __init__(self, kind: str, error: type[Exception] = ConfigError, normalise_names: bool = True) -> None:
         self.kind = kind
         self.error = error
         self._normalise = normalise_names
@@ -93,15 +92,30 @@ class Registry(Generic[T]):
         return normalise(name) if self._normalise else str(name)
 
     @overload
-    def register(self, name: str, entry: T | str, *, aliases: Iterable[str] = (),
-                 help: str = "", replace: bool = False) -> T | str: ...
+    def register(
+        self, name: str, entry: T | str, *, aliases: Iterable[str] = (), help: str = "", replace: bool = False
+    ) -> T | str: ...
 
     @overload
-    def register(self, name: str, entry: None = None, *, aliases: Iterable[str] = (),
-                 help: str = "", replace: bool = False) -> Callable[[T], T]: ...
+    def register(
+        self,
+        name: str,
+        entry: None = None,
+        *,
+        aliases: Iterable[str] = (),
+        help: str = "",
+        replace: bool = False,
+    ) -> Callable[[T], T]: ...
 
-    def register(self, name: str, entry: T | str | None = None, *, aliases: Iterable[str] = (),
-                 help: str = "", replace: bool = False) -> Any:
+    def register(
+        self,
+        name: str,
+        entry: T | str | None = None,
+        *,
+        aliases: Iterable[str] = (),
+        help: str = "",
+        replace: bool = False,
+    ) -> Any:
         """Add *entry* under *name*; without *entry*, return a decorator that adds its target.
 
         Parameters
@@ -123,9 +137,11 @@ class Registry(Generic[T]):
             *entry*, or the decorator.
         """
         if entry is None:
+
             def decorator(obj: T) -> T:
                 self.register(name, obj, aliases=aliases, help=help, replace=replace)
                 return obj
+
             return decorator
         key = self._key(name)
         if not key:
@@ -166,8 +182,7 @@ class Registry(Generic[T]):
         valid = list(self._entries) + list(self._aliases)
         close = difflib.get_close_matches(key, valid, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ";"
-        raise self.error(f"unknown {self.kind} {name!r}{hint} valid {self.kind}s: "
-                         f"{', '.join(self._entries)}")
+        raise self.error(f"unknown {self.kind} {name!r}{hint} valid {self.kind}s: {', '.join(self._entries)}")
 
     def get(self, name: str) -> T:
         """The entry registered as *name*, importing a lazy entry on first use.

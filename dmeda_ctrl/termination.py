@@ -57,14 +57,22 @@ class Termination:
             raise ConfigError("termination needs max_evaluations, max_iterations or time_limit")
         if self.target is not None:
             object.__setattr__(self, "target", require_finite("termination target", self.target))
-        object.__setattr__(self, "stagnation_tol",
-                           require_nonnegative("termination stagnation_tol", self.stagnation_tol))
+        object.__setattr__(
+            self, "stagnation_tol", require_nonnegative("termination stagnation_tol", self.stagnation_tol)
+        )
         if self.time_limit is not None:
-            object.__setattr__(self, "time_limit",
-                               require_nonnegative("termination time_limit", self.time_limit))
+            object.__setattr__(
+                self, "time_limit", require_nonnegative("termination time_limit", self.time_limit)
+            )
 
-    def reason(self, iterations: int, evaluations: int = 0, stagnant: int = 0,
-               elapsed: float = 0.0, best: float = math.inf) -> str | None:
+    def reason(
+        self,
+        iterations: int,
+        evaluations: int = 0,
+        stagnant: int = 0,
+        elapsed: float = 0.0,
+        best: float = math.inf,
+    ) -> str | None:
         """Which criterion stops the run now, or ``None`` to go on.
 
         Parameters
@@ -98,8 +106,14 @@ class Termination:
             return "time_limit"
         return None
 
-    def done(self, iterations: int, stagnant: int = 0, elapsed: float = 0.0,
-             evaluations: int = 0, best: float = math.inf) -> bool:
+    def done(
+        self,
+        iterations: int,
+        stagnant: int = 0,
+        elapsed: float = 0.0,
+        evaluations: int = 0,
+        best: float = math.inf,
+    ) -> bool:
         """Whether the run stops after *iterations* iterations (see :meth:`reason`).
 
         Parameters

@@ -26,8 +26,11 @@ def main(out_dir: str | Path, show: bool = False, duration: float = 5.0) -> dict
     cosim = cosimulate(fmu, loop=loop, duration=duration, step=1e-3, coupling="stage")
     native = simulate(loop, duration=duration, dt=1e-3)
     diff = float(np.max(np.abs(cosim.states[:, :2] - native.states[:, :2])))
-    numbers = {"fmu": str(fmu), "max_position_difference_m": diff,
-               "position_error_max": cosim.metrics.position_error_max}
+    numbers = {
+        "fmu": str(fmu),
+        "max_position_difference_m": diff,
+        "position_error_max": cosim.metrics.position_error_max,
+    }
     if show:  # pragma: no cover
         print(numbers)
     return numbers

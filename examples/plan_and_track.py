@@ -45,6 +45,7 @@ def main(out_dir: str | Path, show: bool = False, seed: int = 1) -> dict:
         numbers[f"position_error_max_{label}"] = result.metrics.position_error_max
     if show:  # pragma: no cover - interactive use only
         import matplotlib.pyplot as plt
+
         plt.show()
     return numbers
 

@@ -40,7 +40,6 @@ Function of the controller's inputs, so benchmarks can evaluate it on a simulate
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -51,8 +50,7 @@ import numpy as np
 from dmeda_ctrl.config import Config, default_config
 from dmeda_ctrl.errors import ModelError
 
-from .velocity import VelocityControllerModel, nominal_input_matrix, \
-    velocity_controller_model
+from .velocity import VelocityControllerModel, nominal_input_matrix, velocity_controller_model
 
 __all__ = [
     "BASELINE_NAMES",
@@ -80,11 +78,27 @@ __all__ = [
 #: Registry names of the baselines (paper order).
 BASELINE_NAMES = ("pso-ga-pid", "aco-nn", "ga-smc")
 
-PID_PARAM_NAMES = ("pid_kp_v", "pid_ki_v", "pid_kd_v", "pid_kp_omega", "pid_ki_omega", "pid_kd_omega",
-                   "pid_n", "pid_windup")
+PID_PARAM_NAMES = (
+    "pid_kp_v",
+    "pid_ki_v",
+    "pid_kd_v",
+    "pid_kp_omega",
+    "pid_ki_omega",
+    "pid_kd_omega",
+    "pid_n",
+    "pid_windup",
+)
 NN_PARAM_NAMES = ("nn_k_v", "nn_k_omega", "nn_gamma_v", "nn_gamma_omega", "nn_sigma", "nn_width")
-SMC_PARAM_NAMES = ("smc_lambda_v", "smc_k_v", "smc_phi_v", "smc_eta_v",
-                   "smc_lambda_omega", "smc_k_omega", "smc_phi_omega", "smc_eta_omega")
+SMC_PARAM_NAMES = (
+    "smc_lambda_v",
+    "smc_k_v",
+    "smc_phi_v",
+    "smc_eta_v",
+    "smc_lambda_omega",
+    "smc_k_omega",
+    "smc_phi_omega",
+    "smc_eta_omega",
+)
 
 #: Untuned, textbook starting points (the tuners' reference points).
 UNTUNED_GAINS: dict[str, dict[str, float]] = {
@@ -138,8 +152,9 @@ def baseline_gains(name: str, tuned: bool = True, path: str | Path | None = None
     if record is not None:
         stored = dict(zip(record["param_names"], record["tuned"]))
         if set(stored) != set(gains):
-            raise ModelError(f"stored tuned gains of {name!r} have parameters {sorted(stored)}, "
-                             f"expected {sorted(gains)}")
+            raise ModelError(
+                f"stored tuned gains of {name!r} have parameters {sorted(stored)}, expected {sorted(gains)}"
+            )
         gains = {k: float(stored[k]) for k in gains}
     return gains
 
@@ -153,9 +168,15 @@ def _sat(x):
     return ca.fmin(ca.fmax(x, -1.0), 1.0)
 
 
-def _feedback_model(name: str, terms, config: Config | None, gains: dict[str, float] | None,
-                    state_names: tuple[str, ...], param_names: tuple[str, ...],
-                    meta: dict[str, str]) -> VelocityControllerModel:
+def _feedback_model(
+    name: str,
+    terms,
+    config: Config | None,
+    gains: dict[str, float] | None,
+    state_names: tuple[str, ...],
+    param_names: tuple[str, ...],
+    meta: dict[str, str],
+) -> VelocityControllerModel:
     """Velocity controller ``τ = B̄⁻¹M̄ (V̇_c + fb)`` with the feedback ``fb`` of *terms*."""
     config = config or default_config()
     g = _torque_gain(config)
@@ -166,9 +187,14 @@ def _feedback_model(name: str, terms, config: Config | None, gains: dict[str, fl
         return ca.mtimes(g, dvc + fb), xc_dot
 
     return velocity_controller_model(
-        name, build, state_names=state_names, param_names=param_names,
-        p0=[gains[n] for n in param_names], uses_eso=False,
-        meta={**meta, "gains": _source(name, gains)})
+        name,
+        build,
+        state_names=state_names,
+        param_names=param_names,
+        p0=[gains[n] for n in param_names],
+        uses_eso=False,
+        meta={**meta, "gains": _source(name, gains)},
+    )
 
 
 # --------------------------------------------------------------------------- PID
@@ -185,8 +211,9 @@ def _pid_terms(xc, y, vc, k):
     return e, kp * e + integ + deriv, ca.vertcat(xi_dot, n * (e - eta)), integ
 
 
-def pid_controller(config: Config | None = None, gains: dict[str, float] | None = None
-                   ) -> VelocityControllerModel:
+def pid_controller(
+    config: Config | None = None, gains: dict[str, float] | None = None
+) -> VelocityControllerModel:
     """PID velocity controller (``"pso-ga-pid"``), see the module docstring.
 
     Parameters
@@ -197,10 +224,17 @@ def pid_controller(config: Config | None = None, gains: dict[str, float] | None 
         Values for :data:`PID_PARAM_NAMES` (default: stored tuned gains, else untuned).
     """
     return _feedback_model(
-        "pso-ga-pid", _pid_terms, config, gains,
-        ("pid_int_v", "pid_int_omega", "pid_filt_v", "pid_filt_omega"), PID_PARAM_NAMES,
-        {"law": "u = dVc + Kp e + Ki int(e) + Kd N (e - eta); tau = B^-1 M u",
-         "disturbance_estimate": "-Ki int(e)"})
+        "pso-ga-pid",
+        _pid_terms,
+        config,
+        gains,
+        ("pid_int_v", "pid_int_omega", "pid_filt_v", "pid_filt_omega"),
+        PID_PARAM_NAMES,
+        {
+            "law": "u = dVc + Kp e + Ki int(e) + Kd N (e - eta); tau = B^-1 M u",
+            "disturbance_estimate": "-Ki int(e)",
+        },
+    )
 
 
 # --------------------------------------------------------------------------- RBF NN
@@ -212,8 +246,9 @@ def rbf_features(y_i, e_i, width, channel: str):
     """
     sy, se = _RBF_SCALE[channel]
     a, b = y_i / sy, e_i / se
-    feats = [ca.exp(-((a - cy) ** 2 + (b - ce) ** 2) / (2.0 * width ** 2))
-             for cy in _RBF_GRID for ce in _RBF_GRID]
+    feats = [
+        ca.exp(-((a - cy) ** 2 + (b - ce) ** 2) / (2.0 * width**2)) for cy in _RBF_GRID for ce in _RBF_GRID
+    ]
     return ca.vertcat(*feats, 1.0)
 
 
@@ -224,7 +259,7 @@ def _nn_terms(xc, y, vc, k):
     sigma, width = k[4], k[5]
     outs, rates = [], []
     for i, ch in enumerate(("v", "omega")):
-        w = xc[i * _N_RBF:(i + 1) * _N_RBF]
+        w = xc[i * _N_RBF : (i + 1) * _N_RBF]
         phi = rbf_features(y[i], e[i], width, ch)
         outs.append(ca.dot(w, phi))
         rates.append(gamma[i] * phi * e[i] - sigma * w)
@@ -232,14 +267,23 @@ def _nn_terms(xc, y, vc, k):
     return e, kfb * e + nn_out, ca.vertcat(*rates), nn_out
 
 
-def rbf_nn_controller(config: Config | None = None, gains: dict[str, float] | None = None
-                      ) -> VelocityControllerModel:
+def rbf_nn_controller(
+    config: Config | None = None, gains: dict[str, float] | None = None
+) -> VelocityControllerModel:
     """Adaptive RBF-network compensator (``"aco-nn"``), see the module docstring."""
     return _feedback_model(
-        "aco-nn", _nn_terms, config, gains, NN_STATE_NAMES, NN_PARAM_NAMES,
-        {"law": "u = dVc + K e + W^T phi(y, e); dW = Gamma phi e - sigma W",
-         "centres": f"3x3 grid {_RBF_GRID} (normalised) + bias, scales {_RBF_SCALE}",
-         "disturbance_estimate": "-W^T phi"})
+        "aco-nn",
+        _nn_terms,
+        config,
+        gains,
+        NN_STATE_NAMES,
+        NN_PARAM_NAMES,
+        {
+            "law": "u = dVc + K e + W^T phi(y, e); dW = Gamma phi e - sigma W",
+            "centres": f"3x3 grid {_RBF_GRID} (normalised) + bias, scales {_RBF_SCALE}",
+            "disturbance_estimate": "-W^T phi",
+        },
+    )
 
 
 # --------------------------------------------------------------------------- SMC
@@ -255,13 +299,22 @@ def _smc_terms(xc, y, vc, k):
     return e, lam * e + robust, e, robust
 
 
-def smc_controller(config: Config | None = None, gains: dict[str, float] | None = None
-                   ) -> VelocityControllerModel:
+def smc_controller(
+    config: Config | None = None, gains: dict[str, float] | None = None
+) -> VelocityControllerModel:
     """Boundary-layer sliding-mode velocity controller (``"ga-smc"``), see the module docstring."""
     return _feedback_model(
-        "ga-smc", _smc_terms, config, gains, ("smc_int_v", "smc_int_omega"), SMC_PARAM_NAMES,
-        {"law": "s = e + lambda int(e); u = dVc + lambda e + eta s + K sat(s/Phi)",
-         "disturbance_estimate": "-(eta s + K sat(s/Phi))"})
+        "ga-smc",
+        _smc_terms,
+        config,
+        gains,
+        ("smc_int_v", "smc_int_omega"),
+        SMC_PARAM_NAMES,
+        {
+            "law": "s = e + lambda int(e); u = dVc + lambda e + eta s + K sat(s/Phi)",
+            "disturbance_estimate": "-(eta s + K sat(s/Phi))",
+        },
+    )
 
 
 # --------------------------------------------------------------------------- helpers
@@ -288,12 +341,17 @@ def _source(name: str, gains: dict[str, float]) -> str:
 
 
 _BUILDERS = {"pso-ga-pid": pid_controller, "aco-nn": rbf_nn_controller, "ga-smc": smc_controller}
-_TERMS = {"pso-ga-pid": (_pid_terms, 4), "aco-nn": (_nn_terms, len(NN_STATE_NAMES)), "ga-smc": (_smc_terms, 2)}
+_TERMS = {
+    "pso-ga-pid": (_pid_terms, 4),
+    "aco-nn": (_nn_terms, len(NN_STATE_NAMES)),
+    "ga-smc": (_smc_terms, 2),
+}
 _PARAMS = {"pso-ga-pid": PID_PARAM_NAMES, "aco-nn": NN_PARAM_NAMES, "ga-smc": SMC_PARAM_NAMES}
 
 
-def baseline_controller(name: str, config: Config | None = None,
-                        gains: dict[str, float] | None = None) -> VelocityControllerModel:
+def baseline_controller(
+    name: str, config: Config | None = None, gains: dict[str, float] | None = None
+) -> VelocityControllerModel:
     """Build baseline *name* (one of :data:`BASELINE_NAMES`) with optional gain overrides."""
     if name not in _BUILDERS:
         raise ModelError(f"unknown baseline {name!r}; baselines: {', '.join(BASELINE_NAMES)}")
@@ -328,10 +386,10 @@ def controller_disturbance_estimate(loop, result) -> np.ndarray:
     fun = disturbance_estimate_function(name).map(result.t.size)
     first = loop.state_index(loop.controller.state_names[0])
     n = loop.controller.n_states
-    xc = result.states[:, first:first + n].T
+    xc = result.states[:, first : first + n].T
     y = result.states[:, 3:5].T
     vc = np.asarray(result.commands).T
-    k = np.asarray(loop.p0, dtype=float)[len(loop.parameter_names) - len(loop.controller.param_names):]
+    k = np.asarray(loop.p0, dtype=float)[len(loop.parameter_names) - len(loop.controller.param_names) :]
     return np.asarray(fun(xc, y, vc, k)).T
 
 
@@ -346,7 +404,11 @@ def high_frequency_gain(name: str, gains: dict[str, float]) -> dict[str, float]:
         if name == "pso-ga-pid":
             out[ch] = gains[f"pid_kp_{ch}"] + gains[f"pid_kd_{ch}"] * gains["pid_n"]
         elif name == "ga-smc":
-            out[ch] = gains[f"smc_lambda_{ch}"] + gains[f"smc_eta_{ch}"] + gains[f"smc_k_{ch}"] / gains[f"smc_phi_{ch}"]
+            out[ch] = (
+                gains[f"smc_lambda_{ch}"]
+                + gains[f"smc_eta_{ch}"]
+                + gains[f"smc_k_{ch}"] / gains[f"smc_phi_{ch}"]
+            )
         elif name == "aco-nn":
             out[ch] = gains[f"nn_k_{ch}"]
         else:
@@ -354,8 +416,9 @@ def high_frequency_gain(name: str, gains: dict[str, float]) -> dict[str, float]:
     return out
 
 
-def delay_aware_gains(name: str, gains: dict[str, float], delay: float, margin: float = 0.5
-                      ) -> dict[str, float]:
+def delay_aware_gains(
+    name: str, gains: dict[str, float], delay: float, margin: float = 0.5
+) -> dict[str, float]:
     """Gains of baseline *name* scaled down for an actuation *delay* (the K·T rule).
 
     A velocity loop ``ė = −K e`` closed through a delay T is stable only for ``K·T < π/2``
@@ -385,7 +448,7 @@ def delay_aware_gains(name: str, gains: dict[str, float], delay: float, margin: 
         else:
             for k in (f"nn_k_{ch}", f"nn_gamma_{ch}"):
                 g[k] *= c
-            g[f"nn_gamma_{ch}"] = min(g[f"nn_gamma_{ch}"], k_new ** 2 / 40.0)
+            g[f"nn_gamma_{ch}"] = min(g[f"nn_gamma_{ch}"], k_new**2 / 40.0)
     return g
 
 

@@ -74,8 +74,19 @@ def numpy_closed_loop_rhs(t: float, s: np.ndarray, c: PaperLoopConstants) -> np.
     xtv = -(ct * gen[0] + st * gen[1]) / c.m
     xtw = -gen[2] / c.inertia
     e1, e2 = z1v - v, z1w - w
-    return np.array([qd[0], qd[1], w, acc_v + xtv, acc_w + xtw,
-                     z2v - c.b1 * e1 + acc_v, z2w - c.b1 * e2 + acc_w, -c.b2 * e1, -c.b2 * e2])
+    return np.array(
+        [
+            qd[0],
+            qd[1],
+            w,
+            acc_v + xtv,
+            acc_w + xtw,
+            z2v - c.b1 * e1 + acc_v,
+            z2w - c.b1 * e2 + acc_w,
+            -c.b2 * e1,
+            -c.b2 * e2,
+        ]
+    )
 
 
 def _best(fn, repeats: int) -> tuple[float, Any, float]:
@@ -89,8 +100,9 @@ def _best(fn, repeats: int) -> tuple[float, Any, float]:
     return best, out, best_cpu
 
 
-def speed_benchmark(duration: float = 60.0, dt: float = 1e-3, quick: bool = False,
-                    repeats: int = 5) -> dict[str, Any]:
+def speed_benchmark(
+    duration: float = 60.0, dt: float = 1e-3, quick: bool = False, repeats: int = 5
+) -> dict[str, Any]:
     """Time the compiled fixed-step closed loop against solve_ivp and a Python step loop.
 
     Parameters
@@ -134,14 +146,16 @@ def speed_benchmark(duration: float = 60.0, dt: float = 1e-3, quick: bool = Fals
         cached_s = time.perf_counter() - start
     x0, p = loop.x0(), loop.p0
     integ_s, states, integ_cpu = _best(lambda: _run_fixed(loop, sim, x0, p, n_steps, None), repeats)
-    simulate_s, _, simulate_cpu = _best(lambda: simulate(loop, duration, dt=dt, simulator=sim),
-                                        max(1, repeats // 2))
+    simulate_s, _, simulate_cpu = _best(
+        lambda: simulate(loop, duration, dt=dt, simulator=sim), max(1, repeats // 2)
+    )
 
     ivp_T = min(duration, 10.0) if quick else duration
     consts = PaperLoopConstants(config)
     start = time.perf_counter()
-    sol = solve_ivp(numpy_closed_loop_rhs, (0.0, ivp_T), x0, method="RK45", rtol=1e-8, atol=1e-10,
-                    args=(consts,))
+    sol = solve_ivp(
+        numpy_closed_loop_rhs, (0.0, ivp_T), x0, method="RK45", rtol=1e-8, atol=1e-10, args=(consts,)
+    )
     ivp_s = (time.perf_counter() - start) * duration / ivp_T
     k_ivp = int(round(ivp_T / dt))
     agreement = float(np.max(np.abs(sol.y[:, -1] - states[k_ivp])))
@@ -166,19 +180,31 @@ def speed_benchmark(duration: float = 60.0, dt: float = 1e-3, quick: bool = Fals
     py_native_s = (time.perf_counter() - start) * n_steps / py_steps
 
     return {
-        "duration_s": duration, "dt": dt, "steps": n_steps, "cores": os.cpu_count(),
-        "compiled": sim.compiled, "compile_s": compile_s, "load_cached_s": cached_s,
-        "compiled_integration_s": integ_s, "compiled_simulate_s": simulate_s,
-        "compiled_integration_cpu_s": integ_cpu, "compiled_simulate_cpu_s": simulate_cpu,
-        "realtime_factor": duration / integ_s, "goal_s": duration / 1000.0,
+        "duration_s": duration,
+        "dt": dt,
+        "steps": n_steps,
+        "cores": os.cpu_count(),
+        "compiled": sim.compiled,
+        "compile_s": compile_s,
+        "load_cached_s": cached_s,
+        "compiled_integration_s": integ_s,
+        "compiled_simulate_s": simulate_s,
+        "compiled_integration_cpu_s": integ_cpu,
+        "compiled_simulate_cpu_s": simulate_cpu,
+        "realtime_factor": duration / integ_s,
+        "goal_s": duration / 1000.0,
         "goal_met": bool(integ_s <= duration / 1000.0),
-        "solve_ivp_s": ivp_s, "solve_ivp_extrapolated": ivp_T < duration,
-        "solve_ivp_nfev": int(sol.nfev), "solve_ivp_vs_rk4_max_state_diff": agreement,
-        "python_loop_s": py_s, "python_loop_extrapolated": py_steps < n_steps,
+        "solve_ivp_s": ivp_s,
+        "solve_ivp_extrapolated": ivp_T < duration,
+        "solve_ivp_nfev": int(sol.nfev),
+        "solve_ivp_vs_rk4_max_state_diff": agreement,
+        "python_loop_s": py_s,
+        "python_loop_extrapolated": py_steps < n_steps,
         "python_loop_vs_chunk_max_state_diff": py_agreement,
         "python_loop_compiled_step_s": py_native_s,
-        "speedup_vs_solve_ivp": ivp_s / integ_s, "speedup_vs_python_loop": py_s / integ_s,
+        "speedup_vs_solve_ivp": ivp_s / integ_s,
+        "speedup_vs_python_loop": py_s / integ_s,
         "casadi_version": ca.__version__,
         "note": "wall-clock minima on a shared machine; re-run with "
-                "python -c 'from dmeda_ctrl.models.benchmark import speed_benchmark as b; print(b())'",
+        "python -c 'from dmeda_ctrl.models.benchmark import speed_benchmark as b; print(b())'",
     }

@@ -69,16 +69,22 @@ __all__ = [
 ]
 
 #: Gains of the kinematic law (closed-loop parameters).
-KINEMATIC_PARAMETERS = layout("kinematic", [
-    ("kx", "1/s", "kinematic gain k_x"),
-    ("ky", "1/m2", "kinematic gain k_y"),
-    ("ktheta", "1/m", "kinematic gain k_theta"),
-])
+KINEMATIC_PARAMETERS = layout(
+    "kinematic",
+    [
+        ("kx", "1/s", "kinematic gain k_x"),
+        ("ky", "1/m2", "kinematic gain k_y"),
+        ("ktheta", "1/m", "kinematic gain k_theta"),
+    ],
+)
 #: Gains of the ESO (both channels; closed-loop parameters).
-ESO_PARAMETERS = layout("eso", [
-    ("eso_beta1", "1/s", "ESO gain beta1"),
-    ("eso_beta2", "1/s2", "ESO gain beta2"),
-])
+ESO_PARAMETERS = layout(
+    "eso",
+    [
+        ("eso_beta1", "1/s", "ESO gain beta1"),
+        ("eso_beta2", "1/s2", "ESO gain beta2"),
+    ],
+)
 KINEMATIC_PARAM_NAMES = KINEMATIC_PARAMETERS.names
 ESO_PARAM_NAMES = ESO_PARAMETERS.names
 #: Channels of the signal an actuation delay acts on (ClosedLoopOptions.delay_signal).
@@ -87,21 +93,50 @@ DELAYED_SIGNALS = {"torque": ("tau_r", "tau_l"), "command": ("vc_v", "vc_omega",
 CLOSED_LOOP_OUTPUTS = Layout.concat(
     "y",
     ref=REFERENCE_LAYOUT,
-    vc=layout("vc", [("v_c", "m/s", "kinematic velocity command"),
-                     ("omega_c", "rad/s", "kinematic yaw-rate command")]),
-    dvc=layout("dvc", [("dv_c", "m/s2", "rate of the velocity command"),
-                       ("domega_c", "rad/s2", "rate of the yaw-rate command")]),
-    tau=layout("tau", [("tau_r_cmd", "N.m", "commanded right wheel torque"),
-                       ("tau_l_cmd", "N.m", "commanded left wheel torque")]),
-    tau_applied=layout("tau_applied", [("tau_r", "N.m", "applied right wheel torque"),
-                                       ("tau_l", "N.m", "applied left wheel torque")]),
-    z2=layout("z2", [("z2_v_est", "m/s2", "ESO estimate of the lumped disturbance on v"),
-                     ("z2_omega_est", "rad/s2", "ESO estimate of the lumped disturbance on omega")]),
-    xt=layout("xt", [("xt_v", "m/s2", "true lumped disturbance on v"),
-                     ("xt_omega", "rad/s2", "true lumped disturbance on omega")]),
-    e=layout("e", [("e_x", "m", "longitudinal tracking error in the robot frame"),
-                   ("e_y", "m", "lateral tracking error in the robot frame"),
-                   ("e_theta", "rad", "heading error")]),
+    vc=layout(
+        "vc",
+        [("v_c", "m/s", "kinematic velocity command"), ("omega_c", "rad/s", "kinematic yaw-rate command")],
+    ),
+    dvc=layout(
+        "dvc",
+        [
+            ("dv_c", "m/s2", "rate of the velocity command"),
+            ("domega_c", "rad/s2", "rate of the yaw-rate command"),
+        ],
+    ),
+    tau=layout(
+        "tau",
+        [
+            ("tau_r_cmd", "N.m", "commanded right wheel torque"),
+            ("tau_l_cmd", "N.m", "commanded left wheel torque"),
+        ],
+    ),
+    tau_applied=layout(
+        "tau_applied",
+        [("tau_r", "N.m", "applied right wheel torque"), ("tau_l", "N.m", "applied left wheel torque")],
+    ),
+    z2=layout(
+        "z2",
+        [
+            ("z2_v_est", "m/s2", "ESO estimate of the lumped disturbance on v"),
+            ("z2_omega_est", "rad/s2", "ESO estimate of the lumped disturbance on omega"),
+        ],
+    ),
+    xt=layout(
+        "xt",
+        [
+            ("xt_v", "m/s2", "true lumped disturbance on v"),
+            ("xt_omega", "rad/s2", "true lumped disturbance on omega"),
+        ],
+    ),
+    e=layout(
+        "e",
+        [
+            ("e_x", "m", "longitudinal tracking error in the robot frame"),
+            ("e_y", "m", "lateral tracking error in the robot frame"),
+            ("e_theta", "rad", "heading error"),
+        ],
+    ),
 )
 #: Outputs of :attr:`ClosedLoop.outputs` (in order).
 OUTPUT_NAMES = tuple(CLOSED_LOOP_OUTPUTS.groups)
@@ -299,8 +334,9 @@ class ClosedLoop:
         """
         return self.parameters.vector(values, **named)
 
-    def x0(self, initial_offset: float = 0.0, heading_offset: float = 0.0,
-           at_rest: bool = False) -> np.ndarray:
+    def x0(
+        self, initial_offset: float = 0.0, heading_offset: float = 0.0, at_rest: bool = False
+    ) -> np.ndarray:
         """Initial state at the reference's start pose.
 
         Parameters
@@ -340,9 +376,10 @@ class ClosedLoop:
         """Value of the signal entering the delay (commanded torque or ``(V_c, V̇_c)``)."""
         t = self.t0 if t is None else t
         p = self.p0 if p is None else p
-        x_core = np.asarray(x_core, dtype=float)[:self.n_core]
-        return np.asarray(self.core(x_core, t, p, np.zeros(2), np.zeros(self.delay_width))[1],
-                          dtype=float).ravel()
+        x_core = np.asarray(x_core, dtype=float)[: self.n_core]
+        return np.asarray(
+            self.core(x_core, t, p, np.zeros(2), np.zeros(self.delay_width))[1], dtype=float
+        ).ravel()
 
     def rhs(self, x, t: float, p=None) -> np.ndarray:
         """Numeric ``ẋ`` (NumPy in/out)."""
@@ -359,8 +396,10 @@ def _as_disturbance(spec: Any) -> DisturbanceSpec:
         return DisturbanceSpec(spec.name, spec, True)
     if isinstance(spec, str):
         return disturbance_from_spec(spec)
-    raise ModelError(f"disturbance must be a DisturbanceSpec, DisturbanceProfile or one of "
-                     f"'none', 'constant', 'square'; got {type(spec).__name__}")
+    raise ModelError(
+        f"disturbance must be a DisturbanceSpec, DisturbanceProfile or one of "
+        f"'none', 'constant', 'square'; got {type(spec).__name__}"
+    )
 
 
 def _as_reference(reference: Any) -> Reference:
@@ -370,45 +409,60 @@ def _as_reference(reference: Any) -> Reference:
         return reference
     if isinstance(reference, str):
         return reference_from_spec(reference)
-    raise ModelError(f"reference must be a Reference or 'line'/'circle'/PATH.json, "
-                     f"got {type(reference).__name__}")
+    raise ModelError(
+        f"reference must be a Reference or 'line'/'circle'/PATH.json, got {type(reference).__name__}"
+    )
 
 
-def _layouts(config: Config, dist: DisturbanceSpec, ctrl: VelocityControllerModel,
-             options: ClosedLoopOptions, plant: PlantModel) -> tuple[Layout, Layout]:
+def _layouts(
+    config: Config,
+    dist: DisturbanceSpec,
+    ctrl: VelocityControllerModel,
+    options: ClosedLoopOptions,
+    plant: PlantModel,
+) -> tuple[Layout, Layout]:
     """State and parameter layouts of the closed loop (defaults of the parameters = p0)."""
     channels = DELAYED_SIGNALS[options.delay_signal]
     order = options.pade_order if options.delay > 0 else 0
     delay = layout("delay", [f"delay_{ch}_{k + 1}" for ch in channels for k in range(order)])
     try:
-        states = Layout.concat("x", plant=plant.states, eso=ESO_STATES,
-                               controller=layout("controller", ctrl.state_names),
-                               delay=delay).titled("closed-loop state")
+        states = Layout.concat(
+            "x",
+            plant=plant.states,
+            eso=ESO_STATES,
+            controller=layout("controller", ctrl.state_names),
+            delay=delay,
+        ).titled("closed-loop state")
         parameters = Layout.concat(
-            "p", plant=plant.parameters.with_defaults(dist.parameter_vector(config.robot)),
+            "p",
+            plant=plant.parameters.with_defaults(dist.parameter_vector(config.robot)),
             kinematic=KINEMATIC_PARAMETERS.with_defaults(
-                [config.kinematic.kx, config.kinematic.ky, config.kinematic.ktheta]),
+                [config.kinematic.kx, config.kinematic.ky, config.kinematic.ktheta]
+            ),
             eso=ESO_PARAMETERS.with_defaults([config.eso.beta1, config.eso.beta2]),
-            controller=layout("controller", ctrl.param_names).with_defaults(
-                np.asarray(ctrl.p0, dtype=float))).titled("closed-loop parameter")
+            controller=layout("controller", ctrl.param_names).with_defaults(np.asarray(ctrl.p0, dtype=float)),
+        ).titled("closed-loop parameter")
     except ModelError as exc:
-        raise ModelError(f"controller {ctrl.name!r}: its state or parameter names clash with the "
-                         f"closed loop's ({exc})") from exc
+        raise ModelError(
+            f"controller {ctrl.name!r}: its state or parameter names clash with the closed loop's ({exc})"
+        ) from exc
     return states, parameters
 
 
 def _kinematic_functions() -> tuple[ca.Function, ca.Function]:
     q, ref, vel, k = ca.SX.sym("q", 3), ca.SX.sym("ref", 7), ca.SX.sym("V", 2), ca.SX.sym("k", 3)
     law = ca.Function("kinematic_p", [q, ref, k], [kinematic_law(q, ref, k[0], k[1], k[2])])
-    rate = ca.Function("kinematic_rate_p", [q, vel, ref, k],
-                       [kinematic_rate(q, vel, ref, k[0], k[1], k[2])])
+    rate = ca.Function("kinematic_rate_p", [q, vel, ref, k], [kinematic_rate(q, vel, ref, k[0], k[1], k[2])])
     return law, rate
 
 
-def closed_loop(config: Config | None = None, reference: Reference | str | None = None,
-                disturbance_spec: DisturbanceSpec | DisturbanceProfile | str | None = None,
-                velocity_controller: VelocityControllerModel | str | None = None,
-                options: ClosedLoopOptions | None = None) -> ClosedLoop:
+def closed_loop(
+    config: Config | None = None,
+    reference: Reference | str | None = None,
+    disturbance_spec: DisturbanceSpec | DisturbanceProfile | str | None = None,
+    velocity_controller: VelocityControllerModel | str | None = None,
+    options: ClosedLoopOptions | None = None,
+) -> ClosedLoop:
     """Assemble the closed loop symbolically (SX) and freeze it into named Functions.
 
     Parameters
@@ -469,18 +523,34 @@ def closed_loop(config: Config | None = None, reference: Reference | str | None 
         y = vel * (1 + noise)
         vc = law(q, ref, kin)
         dvc = rate(q, y, ref, kin)
-        vc_u, dvc_u = (delayed_in[0:2], delayed_in[2:4]) if on_command and delayed_in is not None \
-            else (vc, dvc)
+        vc_u, dvc_u = (
+            (delayed_in[0:2], delayed_in[2:4]) if on_command and delayed_in is not None else (vc, dvc)
+        )
         z_ctrl = z if options.use_eso else ca.SX.zeros(4)
         tau_raw, xc_dot = ctrl.function(xc, y, vc_u, dvc_u, z_ctrl, kc)
         tau = tau_raw if lim is None else ca.fmin(ca.fmax(tau_raw, -lim), lim)
         tau_applied = delayed_in if (delayed_in is not None and not on_command) else tau
         tau_eso = tau if options.eso_input == "commanded" else tau_applied
-        zdot = eso_rhs(z, y, control_acceleration(tau_eso, p_nominal), beta["eso_beta1"],
-                       beta["eso_beta2"], alpha, config.eso.delta)
+        zdot = eso_rhs(
+            z,
+            y,
+            control_acceleration(tau_eso, p_nominal),
+            beta["eso_beta1"],
+            beta["eso_beta2"],
+            alpha,
+            config.eso.delta,
+        )
         xdot = ca.vertcat(plant.f(xp, tau_applied, pp, w), zdot, xc_dot)
-        out = [ref, vc, dvc, tau, tau_applied, ESO_STATES.part(z, "z2"), plant.disturbance(xp, pp, w),
-               tracking_errors(q, ref)]
+        out = [
+            ref,
+            vc,
+            dvc,
+            tau,
+            tau_applied,
+            ESO_STATES.part(z, "z2"),
+            plant.disturbance(xp, pp, w),
+            tracking_errors(q, ref),
+        ]
         return xdot, ca.vertcat(vc, dvc) if on_command else tau, out
 
     xk = x[:n_core]
@@ -492,21 +562,38 @@ def closed_loop(config: Config | None = None, reference: Reference | str | None 
     else:
         xdot, _, outs = signals(xk)
 
-    f_noisy = ca.Function("closed_loop_noisy", [x, t, p, noise], [xdot],
-                          ["x", "t", "p", "noise"], ["xdot"])
-    f = ca.Function("closed_loop", [x, t, p], [ca.substitute(xdot, noise, ca.SX.zeros(2))],
-                    ["x", "t", "p"], ["xdot"])
-    outputs = ca.Function("closed_loop_outputs", [x, t, p, noise], outs,
-                          ["x", "t", "p", "noise"], list(OUTPUT_NAMES))
+    f_noisy = ca.Function("closed_loop_noisy", [x, t, p, noise], [xdot], ["x", "t", "p", "noise"], ["xdot"])
+    f = ca.Function(
+        "closed_loop", [x, t, p], [ca.substitute(xdot, noise, ca.SX.zeros(2))], ["x", "t", "p"], ["xdot"]
+    )
+    outputs = ca.Function(
+        "closed_loop_outputs", [x, t, p, noise], outs, ["x", "t", "p", "noise"], list(OUTPUT_NAMES)
+    )
     x_core, d_sym = ca.SX.sym("x_core", n_core), ca.SX.sym("delayed_in", width)
     core_xdot, core_d, core_outs = signals(x_core, d_sym)
     core_names = ["x_core", "t", "p", "noise", "delayed_in"]
-    core = ca.Function("closed_loop_core", [x_core, t, p, noise, d_sym], [core_xdot, core_d],
-                       core_names, ["xdot", "delayed_out"])
-    core_outputs = ca.Function("closed_loop_core_outputs", [x_core, t, p, noise, d_sym], core_outs,
-                               core_names, list(OUTPUT_NAMES))
+    core = ca.Function(
+        "closed_loop_core",
+        [x_core, t, p, noise, d_sym],
+        [core_xdot, core_d],
+        core_names,
+        ["xdot", "delayed_out"],
+    )
+    core_outputs = ca.Function(
+        "closed_loop_core_outputs", [x_core, t, p, noise, d_sym], core_outs, core_names, list(OUTPUT_NAMES)
+    )
 
-    return ClosedLoop(f=f, f_noisy=f_noisy, core=core, core_outputs=core_outputs, outputs=outputs,
-                      states=states, parameters=parameters,
-                      reference=reference, disturbance=dist, controller=ctrl, options=options,
-                      config=config)
+    return ClosedLoop(
+        f=f,
+        f_noisy=f_noisy,
+        core=core,
+        core_outputs=core_outputs,
+        outputs=outputs,
+        states=states,
+        parameters=parameters,
+        reference=reference,
+        disturbance=dist,
+        controller=ctrl,
+        options=options,
+        config=config,
+    )

@@ -85,13 +85,15 @@ def _compiler() -> str | None:
 
 
 def _fallback(f: ca.Function, reason: str, start: float) -> CompiledFunction:
-    warnings.warn(f"{f.name()}: {reason}; running in the CasADi virtual machine (slower)",
-                  RuntimeWarning, stacklevel=3)
+    warnings.warn(
+        f"{f.name()}: {reason}; running in the CasADi virtual machine (slower)", RuntimeWarning, stacklevel=3
+    )
     return CompiledFunction(f, False, False, time.perf_counter() - start)
 
 
-def compile_function(f: ca.Function, flags: tuple[str, ...] = DEFAULT_FLAGS,
-                     directory: str | os.PathLike[str] | None = None) -> CompiledFunction:
+def compile_function(
+    f: ca.Function, flags: tuple[str, ...] = DEFAULT_FLAGS, directory: str | os.PathLike[str] | None = None
+) -> CompiledFunction:
     """Compile *f* to native code (cached) and load it.
 
     Parameters

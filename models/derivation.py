@@ -54,8 +54,8 @@ import numpy as np
 
 from dmeda_ctrl.config import RobotParameters
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.options import require_finite
 from dmeda_ctrl.models.plant import DISTURBANCE_INPUT_NAMES, PARAMETER_NAMES
+from dmeda_ctrl.options import require_finite
 
 __all__ = [
     "DerivedRobotModel",
@@ -169,9 +169,12 @@ def _geometry(q, d, a, half_track):
     return axle, com, axle + half_track * right, axle - half_track * right, fwd
 
 
-def derive_robot(com_offset: float | None = 0.0, symbolic_parameters: bool = True,
-                 params: RobotParameters | None = None,
-                 reference_offset: float | None = None) -> DerivedRobotModel:
+def derive_robot(
+    com_offset: float | None = 0.0,
+    symbolic_parameters: bool = True,
+    params: RobotParameters | None = None,
+    reference_offset: float | None = None,
+) -> DerivedRobotModel:
     """Derive the general and the reduced robot model symbolically (Lagrange).
 
     Parameters
@@ -216,14 +219,17 @@ def derive_robot(com_offset: float | None = 0.0, symbolic_parameters: bool = Tru
     V_m = christoffel_matrix(M, q, qdot)
 
     # generalised input forces: wheel traction τ/r forward at the contact points
-    B = ca.horzcat(ca.mtimes(ca.jacobian(right_c, q).T, fwd) / r,
-                   ca.mtimes(ca.jacobian(left_c, q).T, fwd) / r)
+    B = ca.horzcat(
+        ca.mtimes(ca.jacobian(right_c, q).T, fwd) / r, ca.mtimes(ca.jacobian(left_c, q).T, fwd) / r
+    )
     # no lateral slip of the axle midpoint: n · ṗ_0 = 0 with n = (−sin θ, cos θ)
     normal = ca.vertcat(-ca.sin(theta), ca.cos(theta))
     A = ca.mtimes(normal.T, ca.jacobian(axle, q))
-    S = ca.vertcat(ca.horzcat(ca.cos(theta), -a * ca.sin(theta)),
-                   ca.horzcat(ca.sin(theta), a * ca.cos(theta)),
-                   ca.horzcat(0, 1))
+    S = ca.vertcat(
+        ca.horzcat(ca.cos(theta), -a * ca.sin(theta)),
+        ca.horzcat(ca.sin(theta), a * ca.cos(theta)),
+        ca.horzcat(0, 1),
+    )
     S_dot = ca.jacobian(ca.vec(S), q) @ ca.mtimes(S, V)
     S_dot = ca.reshape(S_dot, 3, 2)
 
@@ -253,8 +259,10 @@ def derive_robot(com_offset: float | None = 0.0, symbolic_parameters: bool = Tru
     qddot, lam = sol[0:3], sol[3]
 
     x = ca.SX.sym("x", 5)
-    xdot = ca.vertcat(ca.mtimes(ca.substitute(S, q, x[0:3]), x[3:5]),
-                      ca.substitute(ca.substitute(Vdot, q, x[0:3]), V, x[3:5]))
+    xdot = ca.vertcat(
+        ca.mtimes(ca.substitute(S, q, x[0:3]), x[3:5]),
+        ca.substitute(ca.substitute(Vdot, q, x[0:3]), V, x[3:5]),
+    )
     extra = ([p_sym] if symbolic_parameters else []) + ([d_sym] if d_val is None else [])
     extra_names = (["p"] if symbolic_parameters else []) + (["d"] if d_val is None else [])
 
@@ -265,17 +273,43 @@ def derive_robot(com_offset: float | None = 0.0, symbolic_parameters: bool = Tru
         return ca.Function(name, ins, outs, in_names, out_names, opts)
 
     return DerivedRobotModel(
-        com_offset=d_val, reference_offset=a_val, symbolic_parameters=bool(symbolic_parameters),
-        q=q, qdot=qdot, V=V, tau=tau, p=p, w=w, d=d, kinetic_energy=T, M=M, V_m=V_m, B=B, A=A,
-        S=S, S_dot=S_dot, F=F, eps=eps, M_bar=M_bar, V_bar=V_bar, B_bar=B_bar, F_bar=F_bar,
+        com_offset=d_val,
+        reference_offset=a_val,
+        symbolic_parameters=bool(symbolic_parameters),
+        q=q,
+        qdot=qdot,
+        V=V,
+        tau=tau,
+        p=p,
+        w=w,
+        d=d,
+        kinetic_energy=T,
+        M=M,
+        V_m=V_m,
+        B=B,
+        A=A,
+        S=S,
+        S_dot=S_dot,
+        F=F,
+        eps=eps,
+        M_bar=M_bar,
+        V_bar=V_bar,
+        B_bar=B_bar,
+        F_bar=F_bar,
         eps_bar=eps_bar,
-        matrices=fn("robot_matrices", [q, qdot], ["q", "qdot"], [M, V_m, B, A, S],
-                    ["M", "V_m", "B", "A", "S"]),
-        reduced_matrices=fn("reduced_matrices", [q, V], ["q", "V"],
-                            [M_bar, V_bar, B_bar, F_bar, ca.substitute(eps_bar, w, ca.SX.zeros(5))],
-                            ["M_bar", "V_bar", "B_bar", "F_bar", "eps_bar"]),
+        matrices=fn(
+            "robot_matrices", [q, qdot], ["q", "qdot"], [M, V_m, B, A, S], ["M", "V_m", "B", "A", "S"]
+        ),
+        reduced_matrices=fn(
+            "reduced_matrices",
+            [q, V],
+            ["q", "V"],
+            [M_bar, V_bar, B_bar, F_bar, ca.substitute(eps_bar, w, ca.SX.zeros(5))],
+            ["M_bar", "V_bar", "B_bar", "F_bar", "eps_bar"],
+        ),
         reduced=fn("reduced_dynamics", [q, V, tau], ["q", "V", "tau"], [Vdot], ["Vdot"], True),
-        constrained=fn("constrained_dynamics", [q, qdot, tau], ["q", "qdot", "tau"],
-                       [qddot, lam], ["qddot", "lam"], True),
+        constrained=fn(
+            "constrained_dynamics", [q, qdot, tau], ["q", "qdot", "tau"], [qddot, lam], ["qddot", "lam"], True
+        ),
         f=fn("derived_plant", [x, tau], ["x", "u"], [xdot], ["xdot"], True),
     )

@@ -161,8 +161,7 @@ class DisturbanceProfile:
 
     def expr(self, t):
         """``w(t)`` as a CasADi expression (5,) of a symbolic (or numeric) *t*."""
-        terms = [ca.SX(0.0) if not isinstance(t, ca.MX) else ca.MX(0.0)
-                 for _ in DISTURBANCE_INPUT_NAMES]
+        terms = [ca.SX(0.0) if not isinstance(t, ca.MX) else ca.MX(0.0) for _ in DISTURBANCE_INPUT_NAMES]
         for part in self.parts:
             terms[part.channel] = terms[part.channel] + part.expr(t)
         return ca.vertcat(*terms)
@@ -199,7 +198,7 @@ class DisturbanceProfile:
         """True when the profile has no non-zero term."""
         return all(p.amplitude == 0 for p in self.parts)
 
-    def __add__(self, other: "DisturbanceProfile") -> "DisturbanceProfile":
+    def __add__(self, other: DisturbanceProfile) -> DisturbanceProfile:
         if not isinstance(other, DisturbanceProfile):
             return NotImplemented
         names = [n for n in (self.name, other.name) if n != "zero"]
@@ -224,12 +223,14 @@ def step(amplitude: float, time: float, channel: str | int) -> DisturbanceProfil
     """Step of *amplitude* on *channel* switching on at *time* (value A for t ≥ time)."""
     ch = channel_index(channel)
     a, t0 = _number("amplitude", amplitude), _number("time", time)
-    return _single(DisturbancePart("step", ch, a, time=t0),
-                   f"step({a:g} at {t0:g} s on {DISTURBANCE_INPUT_NAMES[ch]})")
+    return _single(
+        DisturbancePart("step", ch, a, time=t0), f"step({a:g} at {t0:g} s on {DISTURBANCE_INPUT_NAMES[ch]})"
+    )
 
 
-def square_wave(amplitude: float = 10.0, period: float = 100.0, channel: str | int = "accel_v",
-                start: float = 0.0) -> DisturbanceProfile:
+def square_wave(
+    amplitude: float = 10.0, period: float = 100.0, channel: str | int = "accel_v", start: float = 0.0
+) -> DisturbanceProfile:
     """Symmetric square wave ±*amplitude* with *period* [s] on *channel* from *start*.
 
     ``+A`` for ``(t − start) mod period < period/2``, ``−A`` otherwise, 0 before *start*.
@@ -239,27 +240,29 @@ def square_wave(amplitude: float = 10.0, period: float = 100.0, channel: str | i
     a = _number("amplitude", amplitude)
     per = _number("period", period, positive=True)
     t0 = _number("start", start)
-    return _single(DisturbancePart("square", ch, a, time=t0, period=per),
-                   f"square(±{a:g}, {per:g} s on {DISTURBANCE_INPUT_NAMES[ch]})")
+    return _single(
+        DisturbancePart("square", ch, a, time=t0, period=per),
+        f"square(±{a:g}, {per:g} s on {DISTURBANCE_INPUT_NAMES[ch]})",
+    )
 
 
-def sine(amplitude: float, frequency_hz: float, channel: str | int,
-         phase: float = 0.0) -> DisturbanceProfile:
+def sine(amplitude: float, frequency_hz: float, channel: str | int, phase: float = 0.0) -> DisturbanceProfile:
     """Sinusoid ``A sin(2π f t + phase)`` on *channel*."""
     ch = channel_index(channel)
     a = _number("amplitude", amplitude)
     f = _number("frequency_hz", frequency_hz)
     ph = _number("phase", phase)
-    return _single(DisturbancePart("sine", ch, a, frequency_hz=f, phase=ph),
-                   f"sine({a:g}, {f:g} Hz on {DISTURBANCE_INPUT_NAMES[ch]})")
+    return _single(
+        DisturbancePart("sine", ch, a, frequency_hz=f, phase=ph),
+        f"sine({a:g}, {f:g} Hz on {DISTURBANCE_INPUT_NAMES[ch]})",
+    )
 
 
 def acceleration(value: float, channel: str | int = "accel_v") -> DisturbanceProfile:
     """Constant added term *value* on *channel* (an acceleration on accel_v/accel_omega)."""
     ch = channel_index(channel)
     a = _number("value", value)
-    return _single(DisturbancePart("constant", ch, a),
-                   f"constant({a:g} on {DISTURBANCE_INPUT_NAMES[ch]})")
+    return _single(DisturbancePart("constant", ch, a), f"constant({a:g} on {DISTURBANCE_INPUT_NAMES[ch]})")
 
 
 @dataclass(frozen=True)

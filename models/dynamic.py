@@ -63,8 +63,10 @@ def dme_da_controller(config: Config | None = None, compensate: bool = True) -> 
         return dme_da_torque(y, vc, dvc, z2, k, mbar, bbar), None
 
     return velocity_controller_model(
-        "dme-da" if compensate else "dme-da-no-eso", build,
-        param_names=DME_DA_PARAM_NAMES, p0=(config.dynamic.kv, config.dynamic.komega),
+        "dme-da" if compensate else "dme-da-no-eso",
+        build,
+        param_names=DME_DA_PARAM_NAMES,
+        p0=(config.dynamic.kv, config.dynamic.komega),
         uses_eso=compensate,
-        meta={"law": "tau = B^-1 M (dVc + Kf (Vc - V) - z2)"})
-
+        meta={"law": "tau = B^-1 M (dVc + Kf (Vc - V) - z2)"},
+    )

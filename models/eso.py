@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from dmeda_ctrl.layout import Layout, layout
 from dmeda_ctrl.config import ESOGains
+from dmeda_ctrl.layout import Layout, layout
 
 __all__ = [
     "ESO_STATES",
@@ -36,13 +36,23 @@ __all__ = [
 ]
 
 #: The 4 observer states (estimates of the velocities and of the lumped disturbances).
-ESO_STATES = Layout.concat("z", z1=layout("z1", [
-    ("z1_v", "m/s", "ESO estimate of v"),
-    ("z1_omega", "rad/s", "ESO estimate of omega"),
-]), z2=layout("z2", [
-    ("z2_v", "m/s2", "ESO estimate of the lumped disturbance on v"),
-    ("z2_omega", "rad/s2", "ESO estimate of the lumped disturbance on omega"),
-]))
+ESO_STATES = Layout.concat(
+    "z",
+    z1=layout(
+        "z1",
+        [
+            ("z1_v", "m/s", "ESO estimate of v"),
+            ("z1_omega", "rad/s", "ESO estimate of omega"),
+        ],
+    ),
+    z2=layout(
+        "z2",
+        [
+            ("z2_v", "m/s2", "ESO estimate of the lumped disturbance on v"),
+            ("z2_omega", "rad/s2", "ESO estimate of the lumped disturbance on omega"),
+        ],
+    ),
+)
 #: Names of the 4 observer states.
 ESO_STATE_NAMES = ESO_STATES.names
 
@@ -69,7 +79,7 @@ def fal(e, alpha: float, delta: float):
     if isinstance(e, (int, float, np.floating)):
         mag = abs(float(e))
         if mag > delta:
-            return float(np.sign(e)) * mag ** alpha
+            return float(np.sign(e)) * mag**alpha
         return float(e) / delta ** (1.0 - alpha)
     linear = e / delta ** (1.0 - alpha)
     power = ca.power(ca.fabs(e), alpha) * ca.sign(e)

@@ -72,7 +72,7 @@ def rk4_step(f: ca.Function, dt: float | None = None, name: str = "rk4_step") ->
     if dt is None:
         h = ca.SX.sym("h")
         ins, names = ins + [h], names + ["h"]
-    x, t, rest = ins[0], ins[1], ins[2:len(names) - (dt is None)]
+    x, t, rest = ins[0], ins[1], ins[2 : len(names) - (dt is None)]
 
     def rate(xx: Any, tt: Any) -> Any:
         return f(xx, tt, *rest)
@@ -81,8 +81,9 @@ def rk4_step(f: ca.Function, dt: float | None = None, name: str = "rk4_step") ->
     return ca.Function(name, ins, [x_next], names, ["x_next"], {"cse": True})
 
 
-def rk4_numeric(rate: Callable[[float, np.ndarray], np.ndarray], t: float, x: np.ndarray,
-                h: float) -> np.ndarray:
+def rk4_numeric(
+    rate: Callable[[float, np.ndarray], np.ndarray], t: float, x: np.ndarray, h: float
+) -> np.ndarray:
     """One RK4 step on NumPy arrays (the co-simulation master's master-side integration).
 
     Parameters

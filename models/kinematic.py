@@ -155,7 +155,8 @@ def kinematic_model(gains: KinematicGains | None = None) -> KinematicModel:
     vel = ca.SX.sym("V", 2)
     k = (gains.kx, gains.ky, gains.ktheta)
     f = ca.Function("kinematic", [q, ref], [kinematic_law(q, ref, *k)], ["q", "ref"], ["vc"])
-    rate = ca.Function("kinematic_rate", [q, vel, ref], [kinematic_rate(q, vel, ref, *k)],
-                       ["q", "V", "ref"], ["dvc"])
+    rate = ca.Function(
+        "kinematic_rate", [q, vel, ref], [kinematic_rate(q, vel, ref, *k)], ["q", "V", "ref"], ["dvc"]
+    )
     err = ca.Function("tracking_errors", [q, ref], [tracking_errors(q, ref)], ["q", "ref"], ["e"])
     return KinematicModel(f=f, rate=rate, errors=err, gains=gains)

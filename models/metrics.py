@@ -74,8 +74,9 @@ def position_error(t, x, y, x_r, y_r) -> np.ndarray:
     return np.hypot(parts[2] - parts[0], parts[3] - parts[1])
 
 
-def estimation_mask(t, edges: Iterable[float] = (), edge_window: float = 2.0,
-                    startup_window: float = 2.0) -> np.ndarray:
+def estimation_mask(
+    t, edges: Iterable[float] = (), edge_window: float = 2.0, startup_window: float = 2.0
+) -> np.ndarray:
     """Boolean mask of samples counted in the estimation error (outside all windows)."""
     t = _series("t", t)
     if edge_window < 0 or startup_window < 0:
@@ -151,9 +152,19 @@ def _columns(name: str, arr, n: int, width: int) -> np.ndarray:
     return a
 
 
-def tracking_metrics(t, states, refs, z2=None, xt=None, edges: Iterable[float] = (),
-                     commands=None, settle_time: float = 5.0, edge_window: float = 2.0,
-                     startup_window: float = 2.0, lateral_tolerance: float = 1e-6) -> TrackingMetrics:
+def tracking_metrics(
+    t,
+    states,
+    refs,
+    z2=None,
+    xt=None,
+    edges: Iterable[float] = (),
+    commands=None,
+    settle_time: float = 5.0,
+    edge_window: float = 2.0,
+    startup_window: float = 2.0,
+    lateral_tolerance: float = 1e-6,
+) -> TrackingMetrics:
     """Compute :class:`TrackingMetrics` from sampled series.
 
     Parameters
@@ -204,21 +215,38 @@ def tracking_metrics(t, states, refs, z2=None, xt=None, edges: Iterable[float] =
             raise AnalysisError(f"z2 and xt differ in shape: {zz.shape} vs {xx.shape}")
         keep = estimation_mask(t, edges, edge_window, startup_window)
         err = np.abs(zz - xx)[keep]
-        est = {"disturbance_estimate_error_max": _max(err[:, 0]),
-               "disturbance_estimate_error_rms": _rms(err[:, 0])}
+        est = {
+            "disturbance_estimate_error_max": _max(err[:, 0]),
+            "disturbance_estimate_error_rms": _rms(err[:, 0]),
+        }
         if zz.shape[1] > 1:
             est["disturbance_estimate_error_omega_max"] = _max(err[:, 1])
     cmd = {}
     if commands is not None:
         cm = _columns("commands", commands, n, 2)
-        cmd = {"command_velocity_error_rms": _rms(cm[:, 0] - st[:, 3]),
-               "command_angular_velocity_error_rms": _rms(cm[:, 1] - st[:, 4])}
+        cmd = {
+            "command_velocity_error_rms": _rms(cm[:, 0] - st[:, 3]),
+            "command_angular_velocity_error_rms": _rms(cm[:, 1] - st[:, 4]),
+        }
     return TrackingMetrics(
-        position_error_max=_max(ep), position_error_rms=_rms(ep), position_error_final=float(ep[-1]),
-        steady_position_error_max=_max(ep[steady]), steady_position_error_rms=_rms(ep[steady]),
-        lateral_error_max=_max(ey), lateral_error_rms=_rms(ey), steady_lateral_error_max=_max(ey[steady]),
-        longitudinal_error_max=_max(ex), heading_error_max=_max(eth), heading_error_rms=_rms(eth),
-        velocity_error_rms=_rms(st[:, 3] - rf[:, 3]), angular_velocity_error_rms=_rms(st[:, 4] - rf[:, 4]),
-        overshoot_percent=overshoot_percent(ey, lateral_tolerance), itae_position=itae,
-        settle_time=float(settle_time), edge_window=float(edge_window),
-        startup_window=float(startup_window), **est, **cmd)
+        position_error_max=_max(ep),
+        position_error_rms=_rms(ep),
+        position_error_final=float(ep[-1]),
+        steady_position_error_max=_max(ep[steady]),
+        steady_position_error_rms=_rms(ep[steady]),
+        lateral_error_max=_max(ey),
+        lateral_error_rms=_rms(ey),
+        steady_lateral_error_max=_max(ey[steady]),
+        longitudinal_error_max=_max(ex),
+        heading_error_max=_max(eth),
+        heading_error_rms=_rms(eth),
+        velocity_error_rms=_rms(st[:, 3] - rf[:, 3]),
+        angular_velocity_error_rms=_rms(st[:, 4] - rf[:, 4]),
+        overshoot_percent=overshoot_percent(ey, lateral_tolerance),
+        itae_position=itae,
+        settle_time=float(settle_time),
+        edge_window=float(edge_window),
+        startup_window=float(startup_window),
+        **est,
+        **cmd,
+    )

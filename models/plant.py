@@ -41,29 +41,45 @@ __all__ = [
 ]
 
 #: Plant states: pose of the axle midpoint (group ``pose``) and the velocities (``velocity``).
-PLANT_STATES = Layout.concat("x", pose=layout("pose", [
-    ("x", "m", "position x of the axle midpoint"),
-    ("y", "m", "position y of the axle midpoint"),
-    ("theta", "rad", "heading"),
-]), velocity=layout("velocity", [
-    ("v", "m/s", "forward velocity"),
-    ("omega", "rad/s", "yaw rate"),
-]))
+PLANT_STATES = Layout.concat(
+    "x",
+    pose=layout(
+        "pose",
+        [
+            ("x", "m", "position x of the axle midpoint"),
+            ("y", "m", "position y of the axle midpoint"),
+            ("theta", "rad", "heading"),
+        ],
+    ),
+    velocity=layout(
+        "velocity",
+        [
+            ("v", "m/s", "forward velocity"),
+            ("omega", "rad/s", "yaw rate"),
+        ],
+    ),
+)
 #: Plant control inputs: the wheel torques.
-PLANT_INPUTS = layout("u", [
-    ("tau_r", "N.m", "right wheel torque"),
-    ("tau_l", "N.m", "left wheel torque"),
-])
+PLANT_INPUTS = layout(
+    "u",
+    [
+        ("tau_r", "N.m", "right wheel torque"),
+        ("tau_l", "N.m", "left wheel torque"),
+    ],
+)
 #: Plant parameters (the :class:`~dmeda_ctrl.config.RobotParameters` vector).
 PLANT_PARAMETERS = ROBOT_PARAMETER_LAYOUT
 #: Exogenous disturbance inputs (all 0 by default).
-PLANT_DISTURBANCES = layout("w", [
-    ("force_x", "N", "extra generalised disturbance force along x (added to disturbance_x)"),
-    ("force_y", "N", "extra generalised disturbance force along y (added to disturbance_y)"),
-    ("force_theta", "N.m", "extra disturbance torque (added to disturbance_theta)"),
-    ("accel_v", "m/s2", "extra acceleration disturbance on v"),
-    ("accel_omega", "rad/s2", "extra acceleration disturbance on omega"),
-])
+PLANT_DISTURBANCES = layout(
+    "w",
+    [
+        ("force_x", "N", "extra generalised disturbance force along x (added to disturbance_x)"),
+        ("force_y", "N", "extra generalised disturbance force along y (added to disturbance_y)"),
+        ("force_theta", "N.m", "extra disturbance torque (added to disturbance_theta)"),
+        ("accel_v", "m/s2", "extra acceleration disturbance on v"),
+        ("accel_omega", "rad/s2", "extra acceleration disturbance on omega"),
+    ],
+)
 
 STATE_NAMES = PLANT_STATES.names
 INPUT_NAMES = PLANT_INPUTS.names
@@ -108,7 +124,9 @@ def control_acceleration(u, p):
     m, inertia, r, b, *_ = _split_parameters(p)
     us = PLANT_INPUTS.split(u)
     half = 0.5 * b
-    return ca.vertcat((us["tau_r"] + us["tau_l"]) / (r * m), half * (us["tau_r"] - us["tau_l"]) / (r * inertia))
+    return ca.vertcat(
+        (us["tau_r"] + us["tau_l"]) / (r * m), half * (us["tau_r"] - us["tau_l"]) / (r * inertia)
+    )
 
 
 def plant_rhs(x, u, p, w):
@@ -168,11 +186,9 @@ def plant_model(params: RobotParameters | None = None) -> PlantModel:
     """
     params = params or RobotParameters()
     x, u, p, w = PLANT_STATES.sym(), PLANT_INPUTS.sym(), PLANT_PARAMETERS.sym(), PLANT_DISTURBANCES.sym()
-    f = ca.Function("plant", [x, u, p, w], [plant_rhs(x, u, p, w)],
-                    ["x", "u", "p", "w"], ["xdot"])
-    dist = ca.Function("lumped_disturbance", [x, p, w], [lumped_disturbance(x, p, w)],
-                       ["x", "p", "w"], ["xt"])
-    acc = ca.Function("control_acceleration", [u, p], [control_acceleration(u, p)],
-                      ["u", "p"], ["acc"])
-    return PlantModel(f=f, disturbance=dist, control_acc=acc, params=params,
-                      parameters=params.layout())
+    f = ca.Function("plant", [x, u, p, w], [plant_rhs(x, u, p, w)], ["x", "u", "p", "w"], ["xdot"])
+    dist = ca.Function(
+        "lumped_disturbance", [x, p, w], [lumped_disturbance(x, p, w)], ["x", "p", "w"], ["xt"]
+    )
+    acc = ca.Function("control_acceleration", [u, p], [control_acceleration(u, p)], ["u", "p"], ["acc"])
+    return PlantModel(f=f, disturbance=dist, control_acc=acc, params=params, parameters=params.layout())

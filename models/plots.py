@@ -58,8 +58,7 @@ def _plot_estimate(ax, t, z2, xt, column: int, unit: str, edges: Iterable[float]
     ax.legend(loc="best", fontsize="small")
 
 
-def tracking_figure(t, states, refs, commands=None, z2=None, xt=None,
-                    title: str | None = None) -> Figure:
+def tracking_figure(t, states, refs, commands=None, z2=None, xt=None, title: str | None = None) -> Figure:
     """One run: path vs reference, position error, v and ω vs commands, disturbance.
 
     Parameters

@@ -50,7 +50,6 @@ from dmeda_ctrl.reference_table import (
     REFERENCE_FORMAT,
     REFERENCE_LAYOUT,
     REFERENCE_NAMES,
-    SERIES_KEYS,
     TABLE_KEYS,
     ReferenceTable,
     suggest,
@@ -104,11 +103,16 @@ class Reference:
 
     def __post_init__(self) -> None:
         fun = self.function
-        if not isinstance(fun, ca.Function) or fun.n_in() != 1 or fun.n_out() != 1 \
-                or fun.numel_in(0) != 1 or fun.numel_out(0) != len(REFERENCE_NAMES):
+        if (
+            not isinstance(fun, ca.Function)
+            or fun.n_in() != 1
+            or fun.n_out() != 1
+            or fun.numel_in(0) != 1
+            or fun.numel_out(0) != len(REFERENCE_NAMES)
+        ):
             raise ReferenceFileError(
-                "Reference.function must be a casadi Function t[1] -> ref[7], got "
-                f"{fun!r}")
+                f"Reference.function must be a casadi Function t[1] -> ref[7], got {fun!r}"
+            )
         if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
             raise ReferenceFileError(f"reference duration must be > 0 or None, got {self.duration!r}")
         if not math.isfinite(self.t0):
@@ -158,7 +162,8 @@ class Reference:
         if times is None:
             if self.table is None:
                 raise ReferenceFileError(
-                    f"reference {self.name!r} is analytic: to_table needs explicit sample times")
+                    f"reference {self.name!r} is analytic: to_table needs explicit sample times"
+                )
             return dataclasses.replace(self.table, meta=meta)
         times = np.asarray(times, dtype=float).ravel()
         vals = self.sample(times)
@@ -175,8 +180,9 @@ def _finite(name: str, value: Any) -> float:
     return require_finite(name, value, ReferenceFileError)
 
 
-def line_reference(speed: float = 0.5, heading: float = 0.0,
-                   start: tuple[float, float] = (0.0, 0.0)) -> Reference:
+def line_reference(
+    speed: float = 0.5, heading: float = 0.0, start: tuple[float, float] = (0.0, 0.0)
+) -> Reference:
     """Straight line at constant *speed* [m/s] and *heading* [rad] from *start* at t = 0.
 
     ``x_r = x0 + speed·cos(heading)·t``, ``y_r = y0 + speed·sin(heading)·t``,
@@ -186,14 +192,22 @@ def line_reference(speed: float = 0.5, heading: float = 0.0,
     heading = _finite("heading", heading)
     x0, y0 = (_finite("start", s) for s in start)
     t = ca.SX.sym("t")
-    ref = [x0 + speed * math.cos(heading) * t, y0 + speed * math.sin(heading) * t,
-           heading, speed, 0.0, 0.0, 0.0]
+    ref = [
+        x0 + speed * math.cos(heading) * t,
+        y0 + speed * math.sin(heading) * t,
+        heading,
+        speed,
+        0.0,
+        0.0,
+        0.0,
+    ]
     meta = {"source": "line", "speed": speed, "heading": heading, "start": [x0, y0]}
     return _analytic("line", t, ref, meta)
 
 
-def circle_reference(radius: float = 2.0, speed: float = 0.5,
-                     center: tuple[float, float] = (0.0, 0.0)) -> Reference:
+def circle_reference(
+    radius: float = 2.0, speed: float = 0.5, center: tuple[float, float] = (0.0, 0.0)
+) -> Reference:
     """Counter-clockwise circle of *radius* [m] at constant *speed* [m/s] about *center*.
 
     At t = 0 the reference is at polar angle −π/2 about the centre, ``(cx, cy − R)``, with
@@ -207,15 +221,24 @@ def circle_reference(radius: float = 2.0, speed: float = 0.5,
     t = ca.SX.sym("t")
     omega = speed / radius
     theta = omega * t
-    ref = [cx + radius * ca.sin(theta), cy - radius * ca.cos(theta), theta,
-           speed, omega, 0.0, 0.0]
+    ref = [cx + radius * ca.sin(theta), cy - radius * ca.cos(theta), theta, speed, omega, 0.0, 0.0]
     meta = {"source": "circle", "radius": radius, "speed": speed, "center": [cx, cy]}
     return _analytic("circle", t, ref, meta)
 
 
-def table_reference(t, x, y, theta, v, omega, dv=None, domega=None,
-                    meta: Mapping[str, Any] | None = None, name: str = "table",
-                    method: str = "interpolant") -> Reference:
+def table_reference(
+    t,
+    x,
+    y,
+    theta,
+    v,
+    omega,
+    dv=None,
+    domega=None,
+    meta: Mapping[str, Any] | None = None,
+    name: str = "table",
+    method: str = "interpolant",
+) -> Reference:
     """Reference interpolated linearly in time from samples.
 
     Parameters
@@ -263,15 +286,18 @@ def _interpolated(table: ReferenceTable, method: str) -> ca.Function:
     else:
         raise ReferenceFileError(
             f"unknown interpolation method {method!r}{suggest(str(method), _METHODS)} "
-            f"valid: {', '.join(_METHODS)}")
+            f"valid: {', '.join(_METHODS)}"
+        )
     outside = ca.logic_or(ts < t0, ts > t1)
-    ref = ca.vertcat(inside[0], inside[1], inside[2],
-                     *[ca.if_else(outside, 0.0, inside[k]) for k in range(3, 7)])
+    ref = ca.vertcat(
+        inside[0], inside[1], inside[2], *[ca.if_else(outside, 0.0, inside[k]) for k in range(3, 7)]
+    )
     return ca.Function("reference", [ts], [ref], ["t"], ["ref"])
 
 
-def reference_from_table(data: ReferenceTable | Mapping[str, Any], where: str = "reference table",
-                         method: str = "interpolant") -> Reference:
+def reference_from_table(
+    data: ReferenceTable | Mapping[str, Any], where: str = "reference table", method: str = "interpolant"
+) -> Reference:
     """Build a :class:`Reference` from a table (or a mapping in the file format, validated).
 
     Parameters
@@ -288,8 +314,14 @@ def reference_from_table(data: ReferenceTable | Mapping[str, Any], where: str = 
     Reference
     """
     table = data if isinstance(data, ReferenceTable) else ReferenceTable.from_mapping(data, where)
-    return Reference(function=_interpolated(table, method), name=table.name, duration=table.duration,
-                     t0=table.t0, meta=dict(table.meta), table=table)
+    return Reference(
+        function=_interpolated(table, method),
+        name=table.name,
+        duration=table.duration,
+        t0=table.t0,
+        meta=dict(table.meta),
+        table=table,
+    )
 
 
 def load_reference(path: str | os.PathLike[str], method: str = "interpolant") -> Reference:
@@ -314,9 +346,11 @@ def load_reference(path: str | os.PathLike[str], method: str = "interpolant") ->
     return reference_from_table(ReferenceTable.load(path), method=method)
 
 
-def save_reference(reference_or_table: Reference | ReferenceTable | Mapping[str, Any],
-                   path: str | os.PathLike[str],
-                   times: Sequence[float] | np.ndarray | None = None) -> Path:
+def save_reference(
+    reference_or_table: Reference | ReferenceTable | Mapping[str, Any],
+    path: str | os.PathLike[str],
+    times: Sequence[float] | np.ndarray | None = None,
+) -> Path:
     """Write a reference (or a table) as a JSON reference file, atomically.
 
     Parameters
@@ -336,7 +370,9 @@ def save_reference(reference_or_table: Reference | ReferenceTable | Mapping[str,
     if isinstance(reference_or_table, Reference):
         table = reference_or_table.to_table(times)
     elif isinstance(reference_or_table, ReferenceTable):
-        table = reference_or_table if times is None else reference_from_table(reference_or_table).to_table(times)
+        table = (
+            reference_or_table if times is None else reference_from_table(reference_or_table).to_table(times)
+        )
     else:
         table = ReferenceTable.from_mapping(reference_or_table)
         if times is not None:
@@ -359,4 +395,5 @@ def reference_from_spec(spec: str, method: str = "interpolant") -> Reference:
         return load_reference(spec, method=method)
     raise ReferenceFileError(
         f"unknown reference {spec!r}{suggest(spec, ('line', 'circle'))} "
-        "(expected 'line', 'circle' or a path to a .json reference file)")
+        "(expected 'line', 'circle' or a path to a .json reference file)"
+    )

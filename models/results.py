@@ -26,8 +26,15 @@ from .metrics import TrackingMetrics, tracking_metrics
 __all__ = ["SimulationResult", "assemble_result", "output_function", "evaluate_outputs"]
 
 #: SimulationResult attribute -> group of CLOSED_LOOP_OUTPUTS naming its columns.
-_SERIES_GROUPS = (("refs", "ref"), ("commands", "vc"), ("torques", "tau_applied"),
-                  ("torque_commands", "tau"), ("z2", "z2"), ("xt", "xt"), ("errors", "e"))
+_SERIES_GROUPS = (
+    ("refs", "ref"),
+    ("commands", "vc"),
+    ("torques", "tau_applied"),
+    ("torque_commands", "tau"),
+    ("z2", "z2"),
+    ("xt", "xt"),
+    ("errors", "e"),
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,7 +108,7 @@ class SimulationResult:
         out = dict(self.metrics.to_dict())
         out["meta"] = dict(self.meta)
         if series:
-            out["series"] = {name: col for name, col in self.columns().items()}
+            out["series"] = dict(self.columns().items())
         return out
 
     def columns(self) -> dict[str, np.ndarray]:
@@ -136,17 +143,25 @@ class SimulationResult:
         """
         from .plots import save_figure, tracking_figure  # matplotlib loads only when a figure is drawn
 
-        title = (f"{self.meta.get('controller', '')} tracking {self.meta.get('reference', '')} "
-                 f"(disturbance {self.meta.get('disturbance', '')})")
-        fig = tracking_figure(self.t, self.states[:, :5], self.refs, commands=self.commands,
-                              z2=self.z2, xt=self.xt, title=title)
+        title = (
+            f"{self.meta.get('controller', '')} tracking {self.meta.get('reference', '')} "
+            f"(disturbance {self.meta.get('disturbance', '')})"
+        )
+        fig = tracking_figure(
+            self.t, self.states[:, :5], self.refs, commands=self.commands, z2=self.z2, xt=self.xt, title=title
+        )
         if path is not None:
             save_figure(fig, path)
         return fig
 
 
-def output_function(loop: ClosedLoop, samples: int = 10_000, compile: bool = True,
-                    cache_directory: str | Path | None = None, core: bool = False) -> ca.Function:
+def output_function(
+    loop: ClosedLoop,
+    samples: int = 10_000,
+    compile: bool = True,
+    cache_directory: str | Path | None = None,
+    core: bool = False,
+) -> ca.Function:
     """``loop.outputs`` (or ``loop.core_outputs`` with *core*) mapped over *samples* points.
 
     Parameters
@@ -171,9 +186,15 @@ def output_function(loop: ClosedLoop, samples: int = 10_000, compile: bool = Tru
     return compile_function(mapped, directory=cache_directory).function if compile else mapped
 
 
-def evaluate_outputs(loop: ClosedLoop, fun: ca.Function, states: np.ndarray, times: np.ndarray,
-                     p: np.ndarray, noise: np.ndarray | None = None,
-                     applied: np.ndarray | None = None) -> dict[str, np.ndarray]:
+def evaluate_outputs(
+    loop: ClosedLoop,
+    fun: ca.Function,
+    states: np.ndarray,
+    times: np.ndarray,
+    p: np.ndarray,
+    noise: np.ndarray | None = None,
+    applied: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
     """Evaluate the mapped outputs *fun* at every sample (chunked, zero-copy).
 
     Parameters
@@ -217,14 +238,21 @@ def evaluate_outputs(loop: ClosedLoop, fun: ca.Function, states: np.ndarray, tim
         args.append(ap)
     res = [np.zeros((total, fun.size1_out(i))) for i in range(fun.n_out())]
     for k0 in range(0, total, m):
-        call_into(fun, [p if a is None else a[k0:k0 + m] for a in args], [r[k0:k0 + m] for r in res])
+        call_into(fun, [p if a is None else a[k0 : k0 + m] for a in args], [r[k0 : k0 + m] for r in res])
     return {name: r[:n] for name, r in zip(loop.outputs.name_out(), res)}
 
 
-def assemble_result(loop: ClosedLoop, times: np.ndarray, states: np.ndarray, p: np.ndarray,
-                    meta: dict[str, Any], noise: np.ndarray | None = None,
-                    applied: np.ndarray | None = None, outputs: ca.Function | None = None,
-                    torques: np.ndarray | None = None) -> SimulationResult:
+def assemble_result(
+    loop: ClosedLoop,
+    times: np.ndarray,
+    states: np.ndarray,
+    p: np.ndarray,
+    meta: dict[str, Any],
+    noise: np.ndarray | None = None,
+    applied: np.ndarray | None = None,
+    outputs: ca.Function | None = None,
+    torques: np.ndarray | None = None,
+) -> SimulationResult:
     """Outputs, metrics and named columns of one run: the :class:`SimulationResult`.
 
     Parameters
@@ -257,11 +285,22 @@ def assemble_result(loop: ClosedLoop, times: np.ndarray, states: np.ndarray, p: 
         outputs = output_function(loop, min(times.size, 10_000), compile=False, core=applied is not None)
     sig = evaluate_outputs(loop, outputs, states, times, p, noise, applied)
     edges = loop.disturbance.profile.edges_until(times[-1])
-    metrics = tracking_metrics(times, states[:, :5], sig["ref"], z2=sig["z2"], xt=sig["xt"],
-                               edges=edges, commands=sig["vc"])
+    metrics = tracking_metrics(
+        times, states[:, :5], sig["ref"], z2=sig["z2"], xt=sig["xt"], edges=edges, commands=sig["vc"]
+    )
     applied_tau = sig["tau_applied"] if torques is None else torques
     commanded = sig["tau"] if torques is None else torques
-    return SimulationResult(t=times, states=states, state_names=loop.state_names[:states.shape[1]],
-                            refs=sig["ref"], commands=sig["vc"], torques=applied_tau,
-                            torque_commands=commanded, z2=sig["z2"], xt=sig["xt"], errors=sig["e"],
-                            metrics=metrics, meta=meta)
+    return SimulationResult(
+        t=times,
+        states=states,
+        state_names=loop.state_names[: states.shape[1]],
+        refs=sig["ref"],
+        commands=sig["vc"],
+        torques=applied_tau,
+        torque_commands=commanded,
+        z2=sig["z2"],
+        xt=sig["xt"],
+        errors=sig["e"],
+        metrics=metrics,
+        meta=meta,
+    )

@@ -23,7 +23,7 @@ Accurate (``method="cvodes"``)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -40,8 +40,14 @@ from .evaluate import call_into
 from .integrators import rk4_expr, rk4_step
 from .results import SimulationResult, assemble_result, output_function
 
-__all__ = ["SimulationResult", "simulate", "rk4_step", "FixedStepSimulator", "fixed_step_simulator",
-           "output_function"]  # SimulationResult, rk4_step, output_function re-exported for users
+__all__ = [
+    "SimulationResult",
+    "simulate",
+    "rk4_step",
+    "FixedStepSimulator",
+    "fixed_step_simulator",
+    "output_function",
+]  # SimulationResult, rk4_step, output_function re-exported for users
 
 _METHODS = ("rk4", "cvodes")
 _DELAY_METHODS = ("shift", "pade")
@@ -63,8 +69,14 @@ def _shift_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
     _, fresh = loop.core(xk, t, p, noise, applied)
     x_next = rk4_expr(lambda xx, tt: loop.core(xx, tt, p, noise, applied)[0], xk, t, dt)
     out = ca.vertcat(x_next, buf[w:], fresh)
-    return ca.Function("rk4_shift_step", [xb, t, p, noise], [out, ca.vertcat(x_next, applied)],
-                       ["x", "t", "p", "noise"], ["x_next", "y"], {"cse": True})
+    return ca.Function(
+        "rk4_shift_step",
+        [xb, t, p, noise],
+        [out, ca.vertcat(x_next, applied)],
+        ["x", "t", "p", "noise"],
+        ["x_next", "y"],
+        {"cse": True},
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,9 +113,14 @@ class FixedStepSimulator:
     compile_seconds: float
 
 
-def fixed_step_simulator(loop: ClosedLoop, dt: float = 1e-3, delay_method: str = "shift",
-                         compile: bool = True, steps_per_chunk: int | None = None,
-                         cache_directory: str | Path | None = None) -> FixedStepSimulator:
+def fixed_step_simulator(
+    loop: ClosedLoop,
+    dt: float = 1e-3,
+    delay_method: str = "shift",
+    compile: bool = True,
+    steps_per_chunk: int | None = None,
+    cache_directory: str | Path | None = None,
+) -> FixedStepSimulator:
     """Build (and compile) the chunked RK4 integrator of *loop*.
 
     Parameters
@@ -138,16 +155,24 @@ def fixed_step_simulator(loop: ClosedLoop, dt: float = 1e-3, delay_method: str =
     xs, ts = ca.MX.sym("x0", n_x), ca.MX.sym("t", 1, m)
     ps, ns = ca.MX.sym("p", step.sparsity_in(2)), ca.MX.sym("noise", 2, m)
     xall, yall = acc(xs, ts, ca.repmat(ps, 1, m), ns)
-    chunk = ca.Function("sim_chunk", [xs, ts, ps, ns], [xall[:, m - 1], yall],
-                        ["x0", "t", "p", "noise"], ["x_last", "Y"])
+    chunk = ca.Function(
+        "sim_chunk", [xs, ts, ps, ns], [xall[:, m - 1], yall], ["x0", "t", "p", "noise"], ["x_last", "Y"]
+    )
     seconds, compiled = 0.0, False
     if compile:
         res = compile_function(chunk, directory=cache_directory)
         chunk, compiled, seconds = res.function, res.compiled, res.seconds
-    outputs = output_function(loop, m, compile=compile, cache_directory=cache_directory,
-                              core=n_shift > 0)
-    return FixedStepSimulator(chunk=chunk, step=step, outputs=outputs, dt=float(dt), steps_per_chunk=m,
-                              n_shift=n_shift, compiled=compiled, compile_seconds=seconds)
+    outputs = output_function(loop, m, compile=compile, cache_directory=cache_directory, core=n_shift > 0)
+    return FixedStepSimulator(
+        chunk=chunk,
+        step=step,
+        outputs=outputs,
+        dt=float(dt),
+        steps_per_chunk=m,
+        n_shift=n_shift,
+        compiled=compiled,
+        compile_seconds=seconds,
+    )
 
 
 def _validate(duration: Any, dt: Any, method: str) -> tuple[float, float]:
@@ -168,8 +193,14 @@ def _noise_samples(loop: ClosedLoop, n_steps: int, seed: Any) -> np.ndarray | No
     return rng.uniform(-level, level, size=(n_steps, 2))
 
 
-def _run_fixed(loop: ClosedLoop, sim: FixedStepSimulator, x0: np.ndarray, p: np.ndarray,
-               n_steps: int, noise: np.ndarray | None) -> np.ndarray:
+def _run_fixed(
+    loop: ClosedLoop,
+    sim: FixedStepSimulator,
+    x0: np.ndarray,
+    p: np.ndarray,
+    n_steps: int,
+    noise: np.ndarray | None,
+) -> np.ndarray:
     """States at the N+1 grid points (with a shift register: ``[x_core, applied]`` rows)."""
     m, dt, t0 = sim.steps_per_chunk, sim.dt, loop.t0
     n_chunks = -(-n_steps // m)
@@ -180,7 +211,7 @@ def _run_fixed(loop: ClosedLoop, sim: FixedStepSimulator, x0: np.ndarray, p: np.
     times = t0 + dt * np.arange(total, dtype=float)
     nz = np.zeros((total, 2))
     if noise is not None:
-        nz[:noise.shape[0]] = noise
+        nz[: noise.shape[0]] = noise
     p = np.ascontiguousarray(p, dtype=float)
     if sim.n_shift:
         n = loop.n_core
@@ -190,21 +221,29 @@ def _run_fixed(loop: ClosedLoop, sim: FixedStepSimulator, x0: np.ndarray, p: np.
     for c in range(n_chunks):
         k0 = c * m
         start = x_last.copy()
-        call_into(sim.chunk, [start, times[k0:k0 + m], p, nz[k0:k0 + m]],
-                   [x_last, out[k0 + 1:k0 + 1 + m]])
+        call_into(
+            sim.chunk, [start, times[k0 : k0 + m], p, nz[k0 : k0 + m]], [x_last, out[k0 + 1 : k0 + 1 + m]]
+        )
     if not sim.n_shift:
-        return out[:n_steps + 1]
+        return out[: n_steps + 1]
     # y_k (row k+1) holds x_{k+1} and the value applied during step k: realign to t_k
     n, w = loop.n_core, loop.delay_width
     res = np.empty((n_steps + 1, n + w))
-    res[:, :n] = out[:n_steps + 1, :n]
-    res[:n_steps, n:] = out[1:n_steps + 1, n:]
-    res[n_steps, n:] = out[n_steps + 1, n:] if n_steps < total else x_last[n:n + w]
+    res[:, :n] = out[: n_steps + 1, :n]
+    res[:n_steps, n:] = out[1 : n_steps + 1, n:]
+    res[n_steps, n:] = out[n_steps + 1, n:] if n_steps < total else x_last[n : n + w]
     return res
 
 
-def _run_cvodes(loop: ClosedLoop, x0: np.ndarray, p: np.ndarray, times: np.ndarray,
-                rtol: float, atol: float, duration: float) -> np.ndarray:
+def _run_cvodes(
+    loop: ClosedLoop,
+    x0: np.ndarray,
+    p: np.ndarray,
+    times: np.ndarray,
+    rtol: float,
+    atol: float,
+    duration: float,
+) -> np.ndarray:
     x = ca.SX.sym("x", loop.n_states)
     t = ca.SX.sym("t")
     pp = ca.SX.sym("p", loop.p0.size)
@@ -225,18 +264,29 @@ def _run_cvodes(loop: ClosedLoop, x0: np.ndarray, p: np.ndarray, times: np.ndarr
             integ = ca.integrator("closed_loop_cvodes", "cvodes", dae, float(a), grid, opts)
             res = np.asarray(integ(x0=xk, p=p)["xf"], dtype=float)
         except RuntimeError as exc:
-            raise SimulationError(f"CVODES failed on [{a:g}, {b:g}] s: "
-                                  f"{str(exc).splitlines()[-1] if str(exc) else exc}") from None
-        out[idx] = res[:, :idx.size].T
+            raise SimulationError(
+                f"CVODES failed on [{a:g}, {b:g}] s: {str(exc).splitlines()[-1] if str(exc) else exc}"
+            ) from None
+        out[idx] = res[:, : idx.size].T
         xk = res[:, -1]
     return out
 
 
-def simulate(loop: ClosedLoop, duration: float, dt: float = 1e-3, method: str = "rk4",
-             seed: int | np.random.Generator | None = None, x0: np.ndarray | None = None,
-             p: np.ndarray | None = None, initial_offset: float = 0.0,
-             delay_method: str = "shift", rtol: float = 1e-8, atol: float = 1e-10,
-             simulator: FixedStepSimulator | None = None, compile: bool = True) -> SimulationResult:
+def simulate(
+    loop: ClosedLoop,
+    duration: float,
+    dt: float = 1e-3,
+    method: str = "rk4",
+    seed: int | np.random.Generator | None = None,
+    x0: np.ndarray | None = None,
+    p: np.ndarray | None = None,
+    initial_offset: float = 0.0,
+    delay_method: str = "shift",
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    simulator: FixedStepSimulator | None = None,
+    compile: bool = True,
+) -> SimulationResult:
     """Simulate *loop* for *duration* seconds from ``loop.t0``.
 
     Parameters
@@ -290,10 +340,18 @@ def simulate(loop: ClosedLoop, duration: float, dt: float = 1e-3, method: str = 
     x0 = np.asarray(x0, dtype=float).ravel()
     if x0.size != loop.n_states or not np.all(np.isfinite(x0)):
         raise ModelError(f"x0 must be {loop.n_states} finite numbers ({', '.join(loop.state_names)})")
-    meta: dict[str, Any] = {"method": method, "dt": dt, "duration": duration, "seed": None,
-                            "controller": loop.controller.name, "reference": loop.reference.name,
-                            "disturbance": loop.disturbance.name, "noise": loop.options.noise,
-                            "torque_limit": loop.options.torque_limit, "use_eso": loop.options.use_eso}
+    meta: dict[str, Any] = {
+        "method": method,
+        "dt": dt,
+        "duration": duration,
+        "seed": None,
+        "controller": loop.controller.name,
+        "reference": loop.reference.name,
+        "disturbance": loop.disturbance.name,
+        "noise": loop.options.noise,
+        "torque_limit": loop.options.torque_limit,
+        "use_eso": loop.options.use_eso,
+    }
     if isinstance(seed, (int, np.integer)):
         meta["seed"] = int(seed)
     n_shift, applied = 0, None
@@ -304,8 +362,8 @@ def simulate(loop: ClosedLoop, duration: float, dt: float = 1e-3, method: str = 
         n_shift = sim.n_shift
         if n_shift:  # constant history before t0: the register starts full of the initial value
             history = np.tile(loop.delayed_output(x0, loop.t0, p), n_shift)
-            rec = _run_fixed(loop, sim, np.concatenate([x0[:loop.n_core], history]), p, n_steps, noise)
-            states, applied = rec[:, :loop.n_core], rec[:, loop.n_core:]
+            rec = _run_fixed(loop, sim, np.concatenate([x0[: loop.n_core], history]), p, n_steps, noise)
+            states, applied = rec[:, : loop.n_core], rec[:, loop.n_core :]
         else:
             states = _run_fixed(loop, sim, x0, p, n_steps, noise)
         meta.update(compiled=sim.compiled, compile_seconds=sim.compile_seconds)
@@ -314,8 +372,10 @@ def simulate(loop: ClosedLoop, duration: float, dt: float = 1e-3, method: str = 
         meta.update(rtol=rtol, atol=atol)
     if not np.all(np.isfinite(states)):
         bad = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
-        raise SimulationError(f"the simulation diverged (non-finite state at t = {times[bad]:.6g} s); "
-                              "try a smaller dt or method='cvodes'")
+        raise SimulationError(
+            f"the simulation diverged (non-finite state at t = {times[bad]:.6g} s); "
+            "try a smaller dt or method='cvodes'"
+        )
     if n_shift:
         meta.update(delay=n_shift * dt, delay_method="shift")
     elif loop.options.delay > 0:
@@ -323,6 +383,7 @@ def simulate(loop: ClosedLoop, duration: float, dt: float = 1e-3, method: str = 
     else:
         meta["delay"] = 0.0
     meta["delay_signal"] = loop.options.delay_signal
-    out_fun = sim.outputs if method == "rk4" else output_function(loop, min(times.size, 10_000),
-                                                                   compile=compile)
+    out_fun = (
+        sim.outputs if method == "rk4" else output_function(loop, min(times.size, 10_000), compile=compile)
+    )
     return assemble_result(loop, times, states, p, meta, noise=noise, applied=applied, outputs=out_fun)

@@ -109,16 +109,22 @@ class VelocityControllerModel:
         f = self.function
         expected_in = (n, 2, 2, 2, 4, m)
         if f.n_in() != 6 or f.n_out() != 2:
-            raise ModelError(f"{self.name}: velocity controller Function must have 6 inputs and "
-                             f"2 outputs {VELOCITY_CONTROLLER_INPUTS} -> {VELOCITY_CONTROLLER_OUTPUTS}")
+            raise ModelError(
+                f"{self.name}: velocity controller Function must have 6 inputs and "
+                f"2 outputs {VELOCITY_CONTROLLER_INPUTS} -> {VELOCITY_CONTROLLER_OUTPUTS}"
+            )
         for i, size in enumerate(expected_in):
             if f.numel_in(i) != size:
-                raise ModelError(f"{self.name}: input {VELOCITY_CONTROLLER_INPUTS[i]!r} has "
-                                 f"{f.numel_in(i)} entries, expected {size}")
+                raise ModelError(
+                    f"{self.name}: input {VELOCITY_CONTROLLER_INPUTS[i]!r} has "
+                    f"{f.numel_in(i)} entries, expected {size}"
+                )
         for i, size in enumerate((2, n)):
             if f.numel_out(i) != size:
-                raise ModelError(f"{self.name}: output {VELOCITY_CONTROLLER_OUTPUTS[i]!r} has "
-                                 f"{f.numel_out(i)} entries, expected {size}")
+                raise ModelError(
+                    f"{self.name}: output {VELOCITY_CONTROLLER_OUTPUTS[i]!r} has "
+                    f"{f.numel_out(i)} entries, expected {size}"
+                )
 
     @property
     def n_states(self) -> int:
@@ -131,11 +137,16 @@ class VelocityControllerModel:
         return len(self.param_names)
 
 
-def velocity_controller_model(name: str, build: Callable[..., tuple[Any, Any]],
-                              state_names: Sequence[str] = (), x0: Sequence[float] | None = None,
-                              param_names: Sequence[str] = (), p0: Sequence[float] = (),
-                              uses_eso: bool = False, meta: dict[str, Any] | None = None
-                              ) -> VelocityControllerModel:
+def velocity_controller_model(
+    name: str,
+    build: Callable[..., tuple[Any, Any]],
+    state_names: Sequence[str] = (),
+    x0: Sequence[float] | None = None,
+    param_names: Sequence[str] = (),
+    p0: Sequence[float] = (),
+    uses_eso: bool = False,
+    meta: dict[str, Any] | None = None,
+) -> VelocityControllerModel:
     """Build a :class:`VelocityControllerModel` from an expression builder.
 
     Parameters
@@ -158,13 +169,23 @@ def velocity_controller_model(name: str, build: Callable[..., tuple[Any, Any]],
     tau, xc_dot = build(xc, y, vc, dvc, z, k)
     if xc_dot is None:
         xc_dot = ca.SX(n, 1)
-    fun = ca.Function("velocity_controller", [xc, y, vc, dvc, z, k],
-                      [ca.vertcat(tau), ca.vertcat(xc_dot)],
-                      list(VELOCITY_CONTROLLER_INPUTS), list(VELOCITY_CONTROLLER_OUTPUTS))
-    return VelocityControllerModel(name=name, function=fun, state_names=tuple(state_names),
-                                   x0=tuple(np.zeros(n)) if x0 is None else tuple(x0),
-                                   param_names=tuple(param_names), p0=tuple(p0),
-                                   uses_eso=uses_eso, meta=dict(meta or {}))
+    fun = ca.Function(
+        "velocity_controller",
+        [xc, y, vc, dvc, z, k],
+        [ca.vertcat(tau), ca.vertcat(xc_dot)],
+        list(VELOCITY_CONTROLLER_INPUTS),
+        list(VELOCITY_CONTROLLER_OUTPUTS),
+    )
+    return VelocityControllerModel(
+        name=name,
+        function=fun,
+        state_names=tuple(state_names),
+        x0=tuple(np.zeros(n)) if x0 is None else tuple(x0),
+        param_names=tuple(param_names),
+        p0=tuple(p0),
+        uses_eso=uses_eso,
+        meta=dict(meta or {}),
+    )
 
 
 def nominal_input_matrix(config: Config) -> tuple[np.ndarray, np.ndarray]:
@@ -178,19 +199,34 @@ def nominal_input_matrix(config: Config) -> tuple[np.ndarray, np.ndarray]:
 #: Registry: controller name -> ``factory(config) -> VelocityControllerModel`` (the built-in
 #: entries are lazy "module:function" strings, imported on first use).
 VELOCITY_CONTROLLERS: Registry[Callable[[Config], VelocityControllerModel]] = Registry(
-    "controller", error=ModelError)
-VELOCITY_CONTROLLERS.register("dme-da", "dmeda_ctrl.models.dynamic:dme_da_controller", aliases=("dmeda",),
-                              help="DME-DA: Kanayama + dynamic controller + ESO compensation")
-VELOCITY_CONTROLLERS.register("pso-ga-pid", "dmeda_ctrl.models.baselines:pso_ga_pid_controller",
-                              help="PID velocity loops, gains tuned by PSO-GA")
-VELOCITY_CONTROLLERS.register("aco-nn", "dmeda_ctrl.models.baselines:aco_nn_controller",
-                              help="RBF neural-network compensator, tuned by continuous ACO")
-VELOCITY_CONTROLLERS.register("ga-smc", "dmeda_ctrl.models.baselines:ga_smc_controller",
-                              help="sliding-mode velocity controller, tuned by a GA")
+    "controller", error=ModelError
+)
+VELOCITY_CONTROLLERS.register(
+    "dme-da",
+    "dmeda_ctrl.models.dynamic:dme_da_controller",
+    aliases=("dmeda",),
+    help="DME-DA: Kanayama + dynamic controller + ESO compensation",
+)
+VELOCITY_CONTROLLERS.register(
+    "pso-ga-pid",
+    "dmeda_ctrl.models.baselines:pso_ga_pid_controller",
+    help="PID velocity loops, gains tuned by PSO-GA",
+)
+VELOCITY_CONTROLLERS.register(
+    "aco-nn",
+    "dmeda_ctrl.models.baselines:aco_nn_controller",
+    help="RBF neural-network compensator, tuned by continuous ACO",
+)
+VELOCITY_CONTROLLERS.register(
+    "ga-smc",
+    "dmeda_ctrl.models.baselines:ga_smc_controller",
+    help="sliding-mode velocity controller, tuned by a GA",
+)
 
 
-def register_velocity_controller(name: str, factory: Callable[[Config], VelocityControllerModel]
-                                 ) -> Callable[[Config], VelocityControllerModel]:
+def register_velocity_controller(
+    name: str, factory: Callable[[Config], VelocityControllerModel]
+) -> Callable[[Config], VelocityControllerModel]:
     """Register *factory* under *name* (replacing an existing entry).
 
     Parameters

@@ -18,18 +18,34 @@ from __future__ import annotations
 
 from dmeda_ctrl._lazy import lazy_exports
 
-
 _EXPORTS = {
-    "GridMap": "grid", "grid_map": "grid", "octile_distance": "grid",
-    "load_map": "mapio", "save_map": "mapio", "read_scenario": "mapio", "ScenarioProblem": "mapio",
-    "PlanningProblem": "base", "PlanResult": "base", "Planner": "base", "Termination": "base",
-    "PLANNERS": "base", "planner": "base", "HEURISTICS": "base",
-    "astar_search": "astar", "cost_to_go": "astar",
-    "trajectory_from_path": "trajectory", "save_reference_json": "trajectory", "TrajectoryResult": "trajectory",
-    "replan_dynamic": "replanning", "ReplanningResult": "replanning",
+    "GridMap": "grid",
+    "grid_map": "grid",
+    "octile_distance": "grid",
+    "load_map": "mapio",
+    "save_map": "mapio",
+    "read_scenario": "mapio",
+    "ScenarioProblem": "mapio",
+    "PlanningProblem": "base",
+    "PlanResult": "base",
+    "Planner": "base",
+    "Termination": "base",
+    "PLANNERS": "base",
+    "planner": "base",
+    "HEURISTICS": "base",
+    "astar_search": "astar",
+    "cost_to_go": "astar",
+    "trajectory_from_path": "trajectory",
+    "save_reference_json": "trajectory",
+    "TrajectoryResult": "trajectory",
+    "replan_dynamic": "replanning",
+    "ReplanningResult": "replanning",
     "plot_paths": "plot",
-    "random_grid_benchmark": "benchmark", "movingai_benchmark": "benchmark", "grid3d_benchmark": "benchmark",
-    "replanning_benchmark": "benchmark", "run_scenarios": "benchmark",
+    "random_grid_benchmark": "benchmark",
+    "movingai_benchmark": "benchmark",
+    "grid3d_benchmark": "benchmark",
+    "replanning_benchmark": "benchmark",
+    "run_scenarios": "benchmark",
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -58,7 +58,9 @@ def _log_eta_kernel(nbr, cost, h, mode, epsilon, out):
                     out[i, k] = -math.log(detour + epsilon)
 
 
-def heuristic_log_eta(grid: GridMap, goal: int, heuristic: str, epsilon: float = 0.1) -> tuple[np.ndarray, np.ndarray | None]:
+def heuristic_log_eta(
+    grid: GridMap, goal: int, heuristic: str, epsilon: float = 0.1
+) -> tuple[np.ndarray, np.ndarray | None]:
     """log η for every (cell, direction) and the cost-to-go used (``field`` only).
 
     Entries of impossible moves (and, for ``field``, moves into cells that cannot reach the
@@ -80,8 +82,25 @@ def heuristic_log_eta(grid: GridMap, goal: int, heuristic: str, epsilon: float =
 
 
 @njit(cache=True)
-def walk_ants(nbr, cost, tau, log_eta, alpha, beta, q0, start, goal, n_ants, seed,
-              paths, dirs, lens, lengths, visited, stamp):
+def walk_ants(
+    nbr,
+    cost,
+    tau,
+    log_eta,
+    alpha,
+    beta,
+    q0,
+    start,
+    goal,
+    n_ants,
+    seed,
+    paths,
+    dirs,
+    lens,
+    lengths,
+    visited,
+    stamp,
+):
     """Run *n_ants* walks start→goal; path a is ``paths[a, :lens[a]]`` (lens 0 = failed).
 
     ``dirs[a, s]`` is the direction slot of step s; ``lengths[a]`` the raw length.
@@ -111,7 +130,7 @@ def walk_ants(nbr, cost, tau, log_eta, alpha, beta, q0, start, goal, n_ants, see
                 if e > emax:
                     emax = e
                     best = k
-            if best < 0:                      # dead end: step back, keep the cell tabu
+            if best < 0:  # dead end: step back, keep the cell tabu
                 top -= 1
                 if top < 0:
                     ok = False
@@ -210,14 +229,26 @@ class Colony:
         Warm-start pheromone (copied).
     """
 
-    def __init__(self, grid: GridMap, start: int, goal: int, heuristic: str, epsilon: float,
-                 max_ants: int, tau0: float, pheromone: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        grid: GridMap,
+        start: int,
+        goal: int,
+        heuristic: str,
+        epsilon: float,
+        max_ants: int,
+        tau0: float,
+        pheromone: np.ndarray | None = None,
+    ) -> None:
         self.grid = grid
         self.start = int(start)
         self.goal = int(goal)
         self.log_eta, self.field = heuristic_log_eta(grid, self.goal, heuristic, epsilon)
-        self.tau = np.array(pheromone, dtype=float, copy=True) if pheromone is not None \
+        self.tau = (
+            np.array(pheromone, dtype=float, copy=True)
+            if pheromone is not None
             else np.full(grid.neighbours.shape, float(tau0))
+        )
         n = grid.n_cells
         self.paths = np.zeros((max_ants, n), dtype=np.int32)
         self.dirs = np.zeros((max_ants, n), dtype=np.int8)
@@ -241,10 +272,25 @@ class Colony:
         Updates the colony's global best.
         """
         seed = int(rng.integers(0, 2**31 - 1))
-        self.stamp = walk_ants(self.grid.neighbours, self.grid.step_cost, self.tau, self.log_eta,
-                               float(alpha), float(beta), float(q0), self.start, self.goal, int(n_ants),
-                               seed, self.paths, self.dirs, self.lens, self.lengths, self.visited,
-                               self.stamp)
+        self.stamp = walk_ants(
+            self.grid.neighbours,
+            self.grid.step_cost,
+            self.tau,
+            self.log_eta,
+            float(alpha),
+            float(beta),
+            float(q0),
+            self.start,
+            self.goal,
+            int(n_ants),
+            seed,
+            self.paths,
+            self.dirs,
+            self.lens,
+            self.lengths,
+            self.visited,
+            self.stamp,
+        )
         lengths = self.lengths[:n_ants]
         if not np.isfinite(lengths).any():
             return -1
@@ -298,8 +344,9 @@ class Colony:
         codes = (steps * (3 ** np.arange(self.grid.ndim))).sum(axis=1)
         return self._lookup[codes].astype(np.int8)
 
-    def mmas_update(self, path: np.ndarray, dirs: np.ndarray, length: float, rho: float,
-                    q: float, ratio: float) -> tuple[float, float]:
+    def mmas_update(
+        self, path: np.ndarray, dirs: np.ndarray, length: float, rho: float, q: float, ratio: float
+    ) -> tuple[float, float]:
         """MMAS update with deposit q/length; bounds from the global best. Returns (τ_min, τ_max)."""
         tau_max = q / (rho * self.best_length)
         tau_min = tau_max / ratio

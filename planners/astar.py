@@ -37,7 +37,7 @@ def _heur(i, goal, w, h, ndim):
         return dy + SQ2M1 * dx
     dy = abs((i // w) % h - (goal // w) % h)
     dz = abs(i // (w * h) - goal // (w * h))
-    a, b, c = dx, dy, dz           # sort descending a >= b >= c
+    a, b, c = dx, dy, dz  # sort descending a >= b >= c
     if a < b:
         a, b = b, a
     if b < c:
@@ -156,8 +156,14 @@ class SearchResult:
 
 
 def _buffers(n: int):
-    return (np.full(n, np.inf), np.full(n, np.inf), np.full(n, -1, dtype=np.int64),
-            np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.uint8))
+    return (
+        np.full(n, np.inf),
+        np.full(n, np.inf),
+        np.full(n, -1, dtype=np.int64),
+        np.full(n, -1, dtype=np.int64),
+        np.zeros(n, dtype=np.int64),
+        np.zeros(n, dtype=np.uint8),
+    )
 
 
 def _dims(grid: GridMap) -> tuple[int, int, int]:
@@ -180,8 +186,22 @@ def astar_search(grid: GridMap, start: int, goal: int, heuristic: bool = True) -
     n = grid.n_cells
     g, f, parent, pos, heap, closed = _buffers(n)
     w, h, ndim = _dims(grid)
-    expanded = _search(grid.neighbours, grid.step_cost, w, h, ndim, int(start), int(goal), heuristic,
-                       g, f, parent, pos, heap, closed)
+    expanded = _search(
+        grid.neighbours,
+        grid.step_cost,
+        w,
+        h,
+        ndim,
+        int(start),
+        int(goal),
+        heuristic,
+        g,
+        f,
+        parent,
+        pos,
+        heap,
+        closed,
+    )
     if not np.isfinite(g[goal]):
         return SearchResult(np.zeros(0, dtype=np.int64), math.inf, int(expanded))
     path = [int(goal)]
@@ -195,7 +215,9 @@ def cost_to_go(grid: GridMap, goal: int) -> np.ndarray:
     n = grid.n_cells
     g, f, parent, pos, heap, closed = _buffers(n)
     w, h, ndim = _dims(grid)
-    _search(grid.neighbours, grid.step_cost, w, h, ndim, int(goal), -1, False, g, f, parent, pos, heap, closed)
+    _search(
+        grid.neighbours, grid.step_cost, w, h, ndim, int(goal), -1, False, g, f, parent, pos, heap, closed
+    )
     return g
 
 
@@ -236,6 +258,10 @@ class AStarPlanner(Planner):
     default_termination = Termination(max_iterations=1, stagnation=None)
 
     def _solve(self, problem: PlanningProblem, rng, pheromone) -> RawPlan:
-        res = astar_search(problem.grid, problem.start_index, problem.goal_index,
-                           heuristic=self.options.heuristic == "octile")
+        res = astar_search(
+            problem.grid,
+            problem.start_index,
+            problem.goal_index,
+            heuristic=self.options.heuristic == "octile",
+        )
         return RawPlan(res.path, iterations=1, history=[res.length], info={"expanded": res.expanded})

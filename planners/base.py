@@ -21,29 +21,51 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.errors import ConfigError, MapError
-from dmeda_ctrl.rng import make_rng
-from dmeda_ctrl.options import check_unknown, from_mapping, require_nonnegative
+from dmeda_ctrl.options import check_unknown, from_mapping
 from dmeda_ctrl.registry import Registry
+from dmeda_ctrl.rng import make_rng
 from dmeda_ctrl.termination import Termination
 
 from .grid import GridMap
 
-__all__ = ["PlanningProblem", "PlanResult", "Termination", "Planner", "RawPlan",
-           "PLANNERS", "planner", "planner_class", "HEURISTICS", "make_rng"]
+__all__ = [
+    "PlanningProblem",
+    "PlanResult",
+    "Termination",
+    "Planner",
+    "RawPlan",
+    "PLANNERS",
+    "planner",
+    "planner_class",
+    "HEURISTICS",
+    "make_rng",
+]
 
 #: η choices of the ant planners (DESIGN.md §6, §10).
 HEURISTICS = ("local", "goal", "field")
 
 #: Algorithm name -> planner class (lazy "module:Class" entries keep importing the base cheap).
 PLANNERS: Registry[type[Planner]] = Registry("planner")
-PLANNERS.register("astar", "dmeda_ctrl.planners.astar:AStarPlanner", aliases=("a*", "a-star"),
-                  help="A* with the octile heuristic (the optimum)")
+PLANNERS.register(
+    "astar",
+    "dmeda_ctrl.planners.astar:AStarPlanner",
+    aliases=("a*", "a-star"),
+    help="A* with the octile heuristic (the optimum)",
+)
 PLANNERS.register("mmas", "dmeda_ctrl.planners.mmas:MMASPlanner", help="Max-Min Ant System")
-PLANNERS.register("de-mmaco", "dmeda_ctrl.planners.demmaco:DEMMACOPlanner", aliases=("demmaco",),
-                  help="DE-MMACO: differential evolution over MMAS parameters")
+PLANNERS.register(
+    "de-mmaco",
+    "dmeda_ctrl.planners.demmaco:DEMMACOPlanner",
+    aliases=("demmaco",),
+    help="DE-MMACO: differential evolution over MMAS parameters",
+)
 PLANNERS.register("iaco", "dmeda_ctrl.planners.iaco:IACOPlanner", help="improved ant colony (AS + elitism)")
-PLANNERS.register("pso-rrt", "dmeda_ctrl.planners.psorrt:PSORRTPlanner", aliases=("psorrt",),
-                  help="grid RRT with PSO-tuned bias and step")
+PLANNERS.register(
+    "pso-rrt",
+    "dmeda_ctrl.planners.psorrt:PSORRTPlanner",
+    aliases=("psorrt",),
+    help="grid RRT with PSO-tuned bias and step",
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -167,8 +189,12 @@ class Planner:
     Options: type = object
     default_termination: Termination = Termination(max_iterations=100, stagnation=20)
 
-    def __init__(self, options: Any = None, termination: Termination | Mapping[str, Any] | None = None,
-                 **overrides: Any) -> None:
+    def __init__(
+        self,
+        options: Any = None,
+        termination: Termination | Mapping[str, Any] | None = None,
+        **overrides: Any,
+    ) -> None:
         if isinstance(options, self.Options) and not overrides:
             self.options = options
         else:
@@ -185,11 +211,12 @@ class Planner:
         """Name of the heuristic this planner uses."""
         return str(getattr(self.options, "heuristic", "none"))
 
-    def _solve(self, problem: PlanningProblem, rng: np.random.Generator,
-               pheromone: np.ndarray | None) -> RawPlan:  # pragma: no cover - abstract
+    def _solve(
+        self, problem: PlanningProblem, rng: np.random.Generator, pheromone: np.ndarray | None
+    ) -> RawPlan:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def warm_up(self) -> "Planner":
+    def warm_up(self) -> Planner:
         """Solve a 3x3 problem once so the compiled kernels are loaded (numba compile or cache
         load), so that a following ``solve`` measures planning, not loading. Returns self."""
         from .grid import grid_map
@@ -197,8 +224,12 @@ class Planner:
         self.solve(PlanningProblem(grid_map(np.zeros((3, 3))), (0, 0), (2, 2)), seed=0)
         return self
 
-    def solve(self, problem: PlanningProblem, seed: int | np.random.Generator | None = None,
-              pheromone: np.ndarray | None = None) -> PlanResult:
+    def solve(
+        self,
+        problem: PlanningProblem,
+        seed: int | np.random.Generator | None = None,
+        pheromone: np.ndarray | None = None,
+    ) -> PlanResult:
         """Plan a path for *problem*.
 
         Parameters
@@ -236,12 +267,21 @@ class Planner:
         else:
             cells, way_cells, length, smooth = [], [], math.inf, math.inf
         elapsed = (time.perf_counter() - t0) * 1000.0
-        return PlanResult(found=found, path=cells, length=float(length), smoothed_path=way_cells,
-                          smoothed_length=smooth, time_ms=elapsed, algorithm=self.name,
-                          heuristic=self.heuristic, iterations=int(raw.iterations),
-                          history=[float(h) for h in raw.history],
-                          seed=seed if isinstance(seed, (int, np.integer)) else None,
-                          pheromone=raw.pheromone, info=dict(raw.info))
+        return PlanResult(
+            found=found,
+            path=cells,
+            length=float(length),
+            smoothed_path=way_cells,
+            smoothed_length=smooth,
+            time_ms=elapsed,
+            algorithm=self.name,
+            heuristic=self.heuristic,
+            iterations=int(raw.iterations),
+            history=[float(h) for h in raw.history],
+            seed=seed if isinstance(seed, (int, np.integer)) else None,
+            pheromone=raw.pheromone,
+            info=dict(raw.info),
+        )
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.options!r}, {self.termination!r})"
@@ -252,8 +292,12 @@ def planner_class(name: str) -> type[Planner]:
     return PLANNERS[name]
 
 
-def planner(name: str, options: Any = None, termination: Termination | Mapping[str, Any] | None = None,
-            **overrides: Any) -> Planner:
+def planner(
+    name: str,
+    options: Any = None,
+    termination: Termination | Mapping[str, Any] | None = None,
+    **overrides: Any,
+) -> Planner:
     """Build the planner *name* (one of :data:`PLANNERS`) with options.
 
     Examples

@@ -31,14 +31,22 @@ from .astar import astar_search
 from .base import Planner, PlanningProblem, make_rng, planner
 from .grid import GridMap, grid_map
 
-__all__ = ["random_connected_grid", "random_grid_benchmark", "run_scenarios", "movingai_benchmark",
-           "grid3d_benchmark", "replanning_benchmark", "DEFAULT_ALGORITHMS"]
+__all__ = [
+    "random_connected_grid",
+    "random_grid_benchmark",
+    "run_scenarios",
+    "movingai_benchmark",
+    "grid3d_benchmark",
+    "replanning_benchmark",
+    "DEFAULT_ALGORITHMS",
+]
 
 DEFAULT_ALGORITHMS = ("de-mmaco", "mmas", "iaco", "pso-rrt", "astar")
 
 
-def random_connected_grid(shape: Sequence[int], density: float, rng: np.random.Generator,
-                          max_tries: int = 1000) -> tuple[GridMap, float]:
+def random_connected_grid(
+    shape: Sequence[int], density: float, rng: np.random.Generator, max_tries: int = 1000
+) -> tuple[GridMap, float]:
     """Random grid (array shape) with start = first cell, goal = last cell free and connected.
 
     Returns the grid and the A* length between the corners.
@@ -74,20 +82,30 @@ def _measure(algo: Planner, problem: PlanningProblem, seed: int, memory: bool):
 
 def _summary(ratios: list, times: list, peaks: list, found: int, total: int, algo: Planner) -> dict[str, Any]:
     finite = [r for r in ratios if math.isfinite(r)]
-    return {"algorithm": algo.name, "heuristic": algo.heuristic, "problems": total, "solved": found,
-            "success_rate": found / total if total else math.nan,
-            "mean_length_ratio": statistics.fmean(finite) if finite else math.nan,
-            "max_length_ratio": max(finite) if finite else math.nan,
-            "growth_rate_percent": 100.0 * (statistics.fmean(finite) - 1.0) if finite else math.nan,
-            "median_time_ms": statistics.median(times) if times else math.nan,
-            "mean_time_ms": statistics.fmean(times) if times else math.nan,
-            "peak_memory_mb": max(peaks) if peaks and not all(math.isnan(p) for p in peaks) else math.nan}
+    return {
+        "algorithm": algo.name,
+        "heuristic": algo.heuristic,
+        "problems": total,
+        "solved": found,
+        "success_rate": found / total if total else math.nan,
+        "mean_length_ratio": statistics.fmean(finite) if finite else math.nan,
+        "max_length_ratio": max(finite) if finite else math.nan,
+        "growth_rate_percent": 100.0 * (statistics.fmean(finite) - 1.0) if finite else math.nan,
+        "median_time_ms": statistics.median(times) if times else math.nan,
+        "mean_time_ms": statistics.fmean(times) if times else math.nan,
+        "peak_memory_mb": max(peaks) if peaks and not all(math.isnan(p) for p in peaks) else math.nan,
+    }
 
 
-def random_grid_benchmark(size: int | Sequence[int] = 50, density: float = 0.25, maps: int = 50,
-                          algorithms: Sequence[str | Planner] = DEFAULT_ALGORITHMS, seed: int = 0,
-                          options: Mapping[str, Mapping[str, Any]] | None = None,
-                          memory: bool = True) -> dict[str, Any]:
+def random_grid_benchmark(
+    size: int | Sequence[int] = 50,
+    density: float = 0.25,
+    maps: int = 50,
+    algorithms: Sequence[str | Planner] = DEFAULT_ALGORITHMS,
+    seed: int = 0,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+    memory: bool = True,
+) -> dict[str, Any]:
     """Success, length ratio to A*, time and memory of planners on random connected grids.
 
     Parameters
@@ -112,8 +130,13 @@ def random_grid_benchmark(size: int | Sequence[int] = 50, density: float = 0.25,
     instances = [random_connected_grid(shape, density, rng) for _ in range(int(maps))]
     goal = tuple(n - 1 for n in shape[::-1])
     start = tuple(0 for _ in shape)
-    out: dict[str, Any] = {"size": list(shape[::-1]), "density": density, "maps": int(maps), "seed": seed,
-                           "results": {}}
+    out: dict[str, Any] = {
+        "size": list(shape[::-1]),
+        "density": density,
+        "maps": int(maps),
+        "seed": seed,
+        "results": {},
+    }
     for spec in algorithms:
         algo = _build(spec, options)
         warm_grid = instances[0][0]
@@ -131,8 +154,9 @@ def random_grid_benchmark(size: int | Sequence[int] = 50, density: float = 0.25,
     return out
 
 
-def run_scenarios(grid: GridMap, problems: Sequence, algo: Planner, seed: int = 0,
-                  where: str = "scenario") -> dict[str, Any]:
+def run_scenarios(
+    grid: GridMap, problems: Sequence, algo: Planner, seed: int = 0, where: str = "scenario"
+) -> dict[str, Any]:
     """Run Moving AI scenario problems (see :func:`~dmeda_ctrl.planners.mapio.read_scenario`).
 
     Length ratio = found length / stored optimal length.  Lines with optimal length 0 and
@@ -145,11 +169,15 @@ def run_scenarios(grid: GridMap, problems: Sequence, algo: Planner, seed: int = 
     ratios, times, solved, unreachable, results = [], [], 0, 0, []
     for k, p in enumerate(problems):
         if (p.width, p.height) != (w, h):
-            raise MapError(f"{where}, line {p.line}: scenario map is {p.width}x{p.height} but the map is {w}x{h}")
+            raise MapError(
+                f"{where}, line {p.line}: scenario map is {p.width}x{p.height} but the map is {w}x{h}"
+            )
         for name, cell in (("start", p.start), ("goal", p.goal)):
             if not grid.is_free(cell):
-                raise MapError(f"{where}, line {p.line}: {name} ({cell[0]},{cell[1]}) is outside the map "
-                               "or inside an obstacle")
+                raise MapError(
+                    f"{where}, line {p.line}: {name} ({cell[0]},{cell[1]}) is outside the map "
+                    "or inside an obstacle"
+                )
         res = algo.solve(PlanningProblem(grid, p.start, p.goal), seed=seed + k)
         times.append(res.time_ms)
         if p.unreachable:
@@ -162,21 +190,40 @@ def run_scenarios(grid: GridMap, problems: Sequence, algo: Planner, seed: int = 
             if res.found:
                 ratios.append(res.length / p.optimal_length)
         solved += int(ok)
-        results.append({"line": p.line, "found": res.found, "length": res.length if res.found else None,
-                        "optimal": p.optimal_length, "time_ms": res.time_ms})
+        results.append(
+            {
+                "line": p.line,
+                "found": res.found,
+                "length": res.length if res.found else None,
+                "optimal": p.optimal_length,
+                "time_ms": res.time_ms,
+            }
+        )
     n = len(problems)
-    return {"map": grid.name, "algorithm": algo.name, "heuristic": algo.heuristic, "problems": n,
-            "solved": solved, "success_rate": solved / n if n else math.nan, "unreachable": unreachable,
-            "mean_length_ratio": statistics.fmean(ratios) if ratios else math.nan,
-            "max_length_ratio": max(ratios) if ratios else math.nan,
-            "median_time_ms": statistics.median(times) if times else math.nan,
-            "mean_time_ms": statistics.fmean(times) if times else math.nan,
-            "results": results}
+    return {
+        "map": grid.name,
+        "algorithm": algo.name,
+        "heuristic": algo.heuristic,
+        "problems": n,
+        "solved": solved,
+        "success_rate": solved / n if n else math.nan,
+        "unreachable": unreachable,
+        "mean_length_ratio": statistics.fmean(ratios) if ratios else math.nan,
+        "max_length_ratio": max(ratios) if ratios else math.nan,
+        "median_time_ms": statistics.median(times) if times else math.nan,
+        "mean_time_ms": statistics.fmean(times) if times else math.nan,
+        "results": results,
+    }
 
 
-def movingai_benchmark(map_path: str | os.PathLike[str], scen_path: str | os.PathLike[str] | None = None,
-                       limit: int | None = None, algorithm: str | Planner = "de-mmaco", seed: int = 0,
-                       options: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def movingai_benchmark(
+    map_path: str | os.PathLike[str],
+    scen_path: str | os.PathLike[str] | None = None,
+    limit: int | None = None,
+    algorithm: str | Planner = "de-mmaco",
+    seed: int = 0,
+    options: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
     """Run a planner on a Moving AI map's scenario file (default ``MAP.scen`` beside the map)."""
     from .mapio import load_map, read_scenario
 
@@ -195,33 +242,56 @@ def movingai_benchmark(map_path: str | os.PathLike[str], scen_path: str | os.Pat
     return out
 
 
-def grid3d_benchmark(width: int = 40, height: int = 40, depth: int = 10, density: float = 0.2,
-                     maps: int = 10, algorithms: Sequence[str | Planner] = ("de-mmaco", "astar"), seed: int = 0,
-                     options: Mapping[str, Mapping[str, Any]] | None = None, memory: bool = False) -> dict[str, Any]:
+def grid3d_benchmark(
+    width: int = 40,
+    height: int = 40,
+    depth: int = 10,
+    density: float = 0.2,
+    maps: int = 10,
+    algorithms: Sequence[str | Planner] = ("de-mmaco", "astar"),
+    seed: int = 0,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+    memory: bool = False,
+) -> dict[str, Any]:
     """:func:`random_grid_benchmark` on ``depth × height × width`` 3D grids (26-connected)."""
     return random_grid_benchmark((depth, height, width), density, maps, algorithms, seed, options, memory)
 
 
-def replanning_benchmark(size: int = 20, density: float = 0.2, runs: int = 20, n_obstacles: int = 5,
-                         algorithms: Sequence[str] = ("de-mmaco", "astar"), seed: int = 0) -> dict[str, Any]:
+def replanning_benchmark(
+    size: int = 20,
+    density: float = 0.2,
+    runs: int = 20,
+    n_obstacles: int = 5,
+    algorithms: Sequence[str] = ("de-mmaco", "astar"),
+    seed: int = 0,
+) -> dict[str, Any]:
     """Success rate, re-plans and travelled-length ratio of dynamic replanning on random maps."""
     from .replanning import replan_dynamic
 
     rng = make_rng(seed)
     instances = [random_connected_grid((size, size), density, rng) for _ in range(int(runs))]
-    out: dict[str, Any] = {"size": size, "density": density, "runs": runs, "n_obstacles": n_obstacles,
-                           "results": {}}
+    out: dict[str, Any] = {
+        "size": size,
+        "density": density,
+        "runs": runs,
+        "n_obstacles": n_obstacles,
+        "results": {},
+    }
     for name in algorithms:
         ok, replans, ratios, times = 0, [], [], []
         for k, (grid, optimum) in enumerate(instances):
-            res = replan_dynamic(grid, (0, 0), (size - 1, size - 1), algorithm=name, n_obstacles=n_obstacles,
-                                 seed=seed + k)
+            res = replan_dynamic(
+                grid, (0, 0), (size - 1, size - 1), algorithm=name, n_obstacles=n_obstacles, seed=seed + k
+            )
             ok += int(res.success)
             replans.append(res.replans)
             times.append(res.planning_time_ms)
             if res.success:
                 ratios.append(res.length / optimum)
-        out["results"][name] = {"success_rate": ok / len(instances), "mean_replans": statistics.fmean(replans),
-                                "mean_travel_ratio": statistics.fmean(ratios) if ratios else math.nan,
-                                "median_planning_time_ms": statistics.median(times)}
+        out["results"][name] = {
+            "success_rate": ok / len(instances),
+            "mean_replans": statistics.fmean(replans),
+            "mean_travel_ratio": statistics.fmean(ratios) if ratios else math.nan,
+            "median_planning_time_ms": statistics.median(times),
+        }
     return out

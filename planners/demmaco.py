@@ -80,13 +80,17 @@ class DEMMACOOptions:
         try:
             box = tuple((float(lo), float(hi)) for lo, hi in self.bounds)
         except (TypeError, ValueError):
-            raise ConfigError(f"bounds must be {len(PARAMETER_NAMES)} (low, high) pairs, got {self.bounds!r}") from None
+            raise ConfigError(
+                f"bounds must be {len(PARAMETER_NAMES)} (low, high) pairs, got {self.bounds!r}"
+            ) from None
         if len(box) != len(PARAMETER_NAMES):
             raise ConfigError(f"bounds must have {len(PARAMETER_NAMES)} pairs for {PARAMETER_NAMES}")
         limits = ((1e-6, 10.0), (0.0, 20.0), (1e-6, 1.0 - 1e-6), (0.0, 1.0 - 1e-6))
         for name, (lo, hi), (lmin, lmax) in zip(PARAMETER_NAMES, box, limits):
             if not (lmin <= lo <= hi <= lmax):
-                raise ConfigError(f"bounds of {name} must satisfy {lmin} <= low <= high <= {lmax}, got ({lo}, {hi})")
+                raise ConfigError(
+                    f"bounds of {name} must satisfy {lmin} <= low <= high <= {lmax}, got ({lo}, {hi})"
+                )
         object.__setattr__(self, "bounds", box)
         for name in ("f_max", "f_min"):
             require_in_range(name, getattr(self, name), 0.0, 2.0, low_open=True)
@@ -107,8 +111,9 @@ class DEMMACOPlanner(Planner):
     Options = DEMMACOOptions
     default_termination = Termination(max_iterations=20, stagnation=4)
 
-    def _solve(self, problem: PlanningProblem, rng: np.random.Generator,
-               pheromone: np.ndarray | None) -> RawPlan:
+    def _solve(
+        self, problem: PlanningProblem, rng: np.random.Generator, pheromone: np.ndarray | None
+    ) -> RawPlan:
         o = self.options
         t0 = time.perf_counter()
         lo = np.array([b[0] for b in o.bounds])
@@ -121,8 +126,20 @@ class DEMMACOPlanner(Planner):
 
         def evaluate(theta: np.ndarray) -> float:
             alpha, beta, rho, q0 = (float(v) for v in theta)
-            return mmas_episode(colony, o.episode_iterations, o.n_ants, alpha, beta, rho, q0, o.q,
-                                o.tau_ratio, o.deposit, rng, o.local_search)
+            return mmas_episode(
+                colony,
+                o.episode_iterations,
+                o.n_ants,
+                alpha,
+                beta,
+                rho,
+                q0,
+                o.q,
+                o.tau_ratio,
+                o.deposit,
+                rng,
+                o.local_search,
+            )
 
         pop = lo + rng.random((o.population, len(lo))) * (hi - lo)
         fit = np.empty(o.population)
@@ -154,6 +171,8 @@ class DEMMACOPlanner(Planner):
             if self.termination.done(gen, since, time.perf_counter() - t0):
                 break
         best = int(np.argmin(fit))
-        info = {"best_parameters": dict(zip(PARAMETER_NAMES, (float(v) for v in pop[best]))),
-                "episodes": o.population * (gen + 1)}
+        info = {
+            "best_parameters": dict(zip(PARAMETER_NAMES, (float(v) for v in pop[best]))),
+            "episodes": o.population * (gen + 1),
+        }
         return RawPlan(colony.best_path, iterations=gen, history=history, pheromone=colony.tau, info=info)

@@ -55,7 +55,7 @@ def _neighbour_table(blocked: np.ndarray, dirs: np.ndarray) -> np.ndarray:
     shape = blocked.shape
     nd = blocked.ndim
     free = ~np.pad(blocked, 1, constant_values=True)
-    strides = np.array([int(np.prod(shape[i + 1:])) for i in range(nd)], dtype=np.int64)
+    strides = np.array([int(np.prod(shape[i + 1 :])) for i in range(nd)], dtype=np.int64)
     here = np.arange(blocked.size, dtype=np.int64)
     table = np.full((blocked.size, len(dirs)), -1, dtype=np.int32)
 
@@ -64,7 +64,7 @@ def _neighbour_table(blocked: np.ndarray, dirs: np.ndarray) -> np.ndarray:
 
     origin_free = ~blocked
     for k, d in enumerate(dirs):
-        da = [int(v) for v in d[::-1]]              # array-axis order
+        da = [int(v) for v in d[::-1]]  # array-axis order
         ok = origin_free & shifted(da)
         nonzero = [i for i in range(nd) if da[i] != 0]
         for r in range(1, len(nonzero)):
@@ -114,7 +114,7 @@ class GridMap:
         dirs = directions(arr.ndim)
         table = _neighbour_table(arr, dirs)
         table.setflags(write=False)
-        cost = np.sqrt((dirs ** 2).sum(axis=1).astype(float))
+        cost = np.sqrt((dirs**2).sum(axis=1).astype(float))
         cost.setflags(write=False)
         dirs.setflags(write=False)
         object.__setattr__(self, "blocked", arr)
@@ -173,8 +173,9 @@ class GridMap:
         if len(cells) == 0:
             return np.zeros(0, dtype=np.int64)
         arr = np.asarray(cells, dtype=np.int64)
-        return np.ravel_multi_index(tuple(arr[:, i] for i in range(self.ndim - 1, -1, -1)),
-                                    self.shape).astype(np.int64)
+        return np.ravel_multi_index(
+            tuple(arr[:, i] for i in range(self.ndim - 1, -1, -1)), self.shape
+        ).astype(np.int64)
 
     def inside(self, cell: Sequence[int]) -> bool:
         """Whether *cell* lies inside the map."""
@@ -194,9 +195,11 @@ class GridMap:
             raise MapError(f"{what} {_fmt(out)} has {len(out)} coordinates but the map is {self.ndim}-D")
         if not self.inside(out):
             extent = "x".join(str(n) for n in self.size)
-            raise MapError(f"{what} {_fmt(out)} is outside the {extent} map "
-                           f"(valid: 0 <= x < {self.size[0]}, 0 <= y < {self.size[1]}"
-                           + (f", 0 <= z < {self.size[2]})" if self.ndim == 3 else ")"))
+            raise MapError(
+                f"{what} {_fmt(out)} is outside the {extent} map "
+                f"(valid: 0 <= x < {self.size[0]}, 0 <= y < {self.size[1]}"
+                + (f", 0 <= z < {self.size[2]})" if self.ndim == 3 else ")")
+            )
         if not self.is_free(out):
             raise MapError(f"{what} {_fmt(out)} is inside an obstacle")
         return out
@@ -245,8 +248,10 @@ class GridMap:
         from scipy import ndimage
 
         if not (math.isfinite(radius) and math.isfinite(cell_size) and cell_size > 0):
-            raise MapError(f"inflation needs a finite radius and a positive cell size, "
-                           f"got radius={radius!r}, cell_size={cell_size!r}")
+            raise MapError(
+                f"inflation needs a finite radius and a positive cell size, "
+                f"got radius={radius!r}, cell_size={cell_size!r}"
+            )
         if radius <= 0 or not self.blocked.any():
             return GridMap(self.blocked, name=self.name)
         dist = ndimage.distance_transform_edt(~self.blocked) * cell_size

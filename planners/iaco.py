@@ -22,7 +22,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dmeda_ctrl.options import require_bool, require_in_range, require_int, require_nonnegative, require_positive
+from dmeda_ctrl.options import (
+    require_bool,
+    require_in_range,
+    require_int,
+    require_nonnegative,
+    require_positive,
+)
 
 from .antwalk import Colony, deposit_many
 from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic
@@ -74,14 +80,23 @@ class IACOPlanner(Planner):
     Options = IACOOptions
     default_termination = Termination(max_iterations=60, stagnation=15)
 
-    def _solve(self, problem: PlanningProblem, rng: np.random.Generator,
-               pheromone: np.ndarray | None) -> RawPlan:
+    def _solve(
+        self, problem: PlanningProblem, rng: np.random.Generator, pheromone: np.ndarray | None
+    ) -> RawPlan:
         o = self.options
         t0 = time.perf_counter()
         bound = max(octile_distance(problem.start, problem.goal), 1.0)
         tau0 = o.q / bound
-        colony = Colony(problem.grid, problem.start_index, problem.goal_index, o.heuristic, o.epsilon,
-                        o.n_ants, tau0, pheromone)
+        colony = Colony(
+            problem.grid,
+            problem.start_index,
+            problem.goal_index,
+            o.heuristic,
+            o.epsilon,
+            o.n_ants,
+            tau0,
+            pheromone,
+        )
         empty = np.zeros(0, dtype=np.int64)
         if colony.unreachable:
             return RawPlan(empty, pheromone=colony.tau)
@@ -93,14 +108,21 @@ class IACOPlanner(Planner):
             it += 1
             before = colony.best_length
             a = colony.walk(o.n_ants, o.alpha, o.beta, o.q0, rng)
-            if a < 0 or not np.isfinite(colony.lengths[:o.n_ants]).all():
+            if a < 0 or not np.isfinite(colony.lengths[: o.n_ants]).all():
                 return RawPlan(empty, iterations=it, history=history, pheromone=colony.tau)
             if o.local_search:
                 colony.improve(a)
             n = o.n_ants
             amounts = o.q / colony.lengths[:n]
-            deposit_many(colony.tau, rho, colony.paths[:n], colony.dirs[:n], colony.lens[:n], amounts,
-                         o.tau_floor * tau0)
+            deposit_many(
+                colony.tau,
+                rho,
+                colony.paths[:n],
+                colony.dirs[:n],
+                colony.lens[:n],
+                amounts,
+                o.tau_floor * tau0,
+            )
             if o.elite > 0:
                 bp, bd = colony.best_path, colony.best_dirs
                 colony.tau[bp[:-1], bd[:-1]] += o.elite * o.q / colony.best_length
@@ -115,5 +137,10 @@ class IACOPlanner(Planner):
                 rho = max(o.rho_min, o.rho_decay * rho)
             if self.termination.done(it, since, time.perf_counter() - t0):
                 break
-        return RawPlan(colony.best_path, iterations=it, history=history, pheromone=colony.tau,
-                       info={"final_rho": rho, "mean_rho": float(np.mean(rhos)) if rhos else math.nan})
+        return RawPlan(
+            colony.best_path,
+            iterations=it,
+            history=history,
+            pheromone=colony.tau,
+            info={"final_rho": rho, "mean_rho": float(np.mean(rhos)) if rhos else math.nan},
+        )

@@ -28,9 +28,18 @@ from dmeda_ctrl.io import atomic_path, atomic_write_text
 from .grid import GridMap, grid_map
 
 __all__ = [
-    "load_map", "read_movingai_map", "read_text_grid", "read_npy_map", "read_image_map",
-    "parse_movingai_map", "parse_text_grid", "save_map", "format_text_grid", "format_movingai_map",
-    "ScenarioProblem", "read_scenario",
+    "load_map",
+    "read_movingai_map",
+    "read_text_grid",
+    "read_npy_map",
+    "read_image_map",
+    "parse_movingai_map",
+    "parse_text_grid",
+    "save_map",
+    "format_text_grid",
+    "format_movingai_map",
+    "ScenarioProblem",
+    "read_scenario",
 ]
 
 MOVINGAI_FREE = frozenset(".GS")
@@ -46,8 +55,9 @@ def _read_text(path: Path) -> str:
         raise MapError(f"{path}: not a text file (cannot decode as UTF-8)") from None
 
 
-def _rows_to_array(rows: list[tuple[int, str]], free: frozenset, blocked: frozenset,
-                   where: str) -> np.ndarray:
+def _rows_to_array(
+    rows: list[tuple[int, str]], free: frozenset, blocked: frozenset, where: str
+) -> np.ndarray:
     if not rows:
         raise MapError(f"{where}: empty map (no rows)")
     width = len(rows[0][1])
@@ -56,15 +66,18 @@ def _rows_to_array(rows: list[tuple[int, str]], free: frozenset, blocked: frozen
     arr = np.zeros((len(rows), width), dtype=bool)
     for r, (lineno, text) in enumerate(rows):
         if len(text) != width:
-            raise MapError(f"{where}, line {lineno}: row has {len(text)} cells, expected {width} "
-                           "(ragged map)")
+            raise MapError(
+                f"{where}, line {lineno}: row has {len(text)} cells, expected {width} (ragged map)"
+            )
         for c, ch in enumerate(text):
             if ch in blocked:
                 arr[r, c] = True
             elif ch not in free:
                 allowed = "".join(sorted(free | blocked))
-                raise MapError(f"{where}, line {lineno}, column {c + 1}: unknown map character "
-                               f"{ch!r} (allowed: {allowed})")
+                raise MapError(
+                    f"{where}, line {lineno}, column {c + 1}: unknown map character "
+                    f"{ch!r} (allowed: {allowed})"
+                )
     return arr
 
 
@@ -94,8 +107,10 @@ def parse_movingai_map(text: str, where: str = "Moving AI map") -> np.ndarray:
             body_start = i + 1
             break
         if len(words) != 2 or words[0] not in ("type", "height", "width"):
-            raise MapError(f"{where}, line {i + 1}: expected 'type', 'height', 'width' or 'map' "
-                           f"header, got {line.strip()!r}")
+            raise MapError(
+                f"{where}, line {i + 1}: expected 'type', 'height', 'width' or 'map' "
+                f"header, got {line.strip()!r}"
+            )
         header[words[0]] = words[1]
     if body_start is None:
         raise MapError(f"{where}: missing 'map' line after the header")
@@ -115,8 +130,9 @@ def parse_movingai_map(text: str, where: str = "Moving AI map") -> np.ndarray:
     rows = [(body_start + 1 + i, line.rstrip("\r\n")) for i, line in enumerate(body)]
     arr = _rows_to_array(rows, MOVINGAI_FREE, MOVINGAI_BLOCKED, where)
     if arr.shape[1] != width:
-        raise MapError(f"{where}, line {body_start + 1}: row has {arr.shape[1]} cells, "
-                       f"header says width {width}")
+        raise MapError(
+            f"{where}, line {body_start + 1}: row has {arr.shape[1]} cells, header says width {width}"
+        )
     return arr
 
 
@@ -206,9 +222,8 @@ def save_map(grid: GridMap, path: str | os.PathLike[str]) -> Path:
     p = Path(path)
     suffix = p.suffix.lower()
     if suffix == ".npy":
-        with atomic_path(p) as tmp:
-            with open(tmp, "wb") as fh:
-                np.save(fh, grid.blocked.astype(np.uint8))
+        with atomic_path(p) as tmp, open(tmp, "wb") as fh:
+            np.save(fh, grid.blocked.astype(np.uint8))
         return p
     if suffix == ".png":
         from PIL import Image
@@ -264,8 +279,10 @@ def read_scenario(path: str | os.PathLike[str]) -> list[ScenarioProblem]:
         fields = line.split("\t") if "\t" in line else line.split()
         fields = [f.strip() for f in fields]
         if len(fields) != 9:
-            raise MapError(f"{p}, line {i + 1}: expected 9 fields (bucket map width height sx sy gx gy "
-                           f"optimal_length), got {len(fields)}")
+            raise MapError(
+                f"{p}, line {i + 1}: expected 9 fields (bucket map width height sx sy gx gy "
+                f"optimal_length), got {len(fields)}"
+            )
         try:
             bucket, width, height, sx, sy, gx, gy = (int(fields[j]) for j in (0, 2, 3, 4, 5, 6, 7))
             opt = float(fields[8])

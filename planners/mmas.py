@@ -21,7 +21,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.options import require_bool, require_in_range, require_int, require_nonnegative, require_positive
+from dmeda_ctrl.options import (
+    require_bool,
+    require_in_range,
+    require_int,
+    require_nonnegative,
+    require_positive,
+)
 
 from .antwalk import Colony
 from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic
@@ -90,17 +96,43 @@ class MMASOptions:
         check_heuristic(self.heuristic)
 
 
-def new_colony(problem: PlanningProblem, heuristic: str, epsilon: float, max_ants: int, q: float,
-               rho: float, pheromone: np.ndarray | None) -> Colony:
+def new_colony(
+    problem: PlanningProblem,
+    heuristic: str,
+    epsilon: float,
+    max_ants: int,
+    q: float,
+    rho: float,
+    pheromone: np.ndarray | None,
+) -> Colony:
     """A colony whose pheromone starts at τ_max of the octile lower bound (or *pheromone*)."""
     bound = max(octile_distance(problem.start, problem.goal), 1.0)
-    return Colony(problem.grid, problem.start_index, problem.goal_index, heuristic, epsilon,
-                  max_ants, q / (rho * bound), pheromone)
+    return Colony(
+        problem.grid,
+        problem.start_index,
+        problem.goal_index,
+        heuristic,
+        epsilon,
+        max_ants,
+        q / (rho * bound),
+        pheromone,
+    )
 
 
-def mmas_episode(colony: Colony, n_iterations: int, n_ants: int, alpha: float, beta: float, rho: float,
-                 q0: float, q: float, tau_ratio: float, deposit: str, rng: np.random.Generator,
-                 local_search: bool = False) -> float:
+def mmas_episode(
+    colony: Colony,
+    n_iterations: int,
+    n_ants: int,
+    alpha: float,
+    beta: float,
+    rho: float,
+    q0: float,
+    q: float,
+    tau_ratio: float,
+    deposit: str,
+    rng: np.random.Generator,
+    local_search: bool = False,
+) -> float:
     """Run *n_iterations* MMAS iterations on *colony*; returns the best length found in them.
 
     Returns ``nan`` when an ant failed (the walk is exhaustive, so the goal is unreachable).
@@ -127,8 +159,9 @@ class MMASPlanner(Planner):
     Options = MMASOptions
     default_termination = Termination(max_iterations=60, stagnation=12)
 
-    def _solve(self, problem: PlanningProblem, rng: np.random.Generator,
-               pheromone: np.ndarray | None) -> RawPlan:
+    def _solve(
+        self, problem: PlanningProblem, rng: np.random.Generator, pheromone: np.ndarray | None
+    ) -> RawPlan:
         o = self.options
         t0 = time.perf_counter()
         colony = new_colony(problem, o.heuristic, o.epsilon, o.n_ants, o.q, o.rho, pheromone)
@@ -139,11 +172,24 @@ class MMASPlanner(Planner):
         while True:
             it += 1
             before = colony.best_length
-            got = mmas_episode(colony, 1, o.n_ants, o.alpha, o.beta, o.rho, o.q0, o.q, o.tau_ratio,
-                               o.deposit, rng, o.local_search)
+            got = mmas_episode(
+                colony,
+                1,
+                o.n_ants,
+                o.alpha,
+                o.beta,
+                o.rho,
+                o.q0,
+                o.q,
+                o.tau_ratio,
+                o.deposit,
+                rng,
+                o.local_search,
+            )
             if math.isnan(got):
-                return RawPlan(np.zeros(0, dtype=np.int64), iterations=it, history=history,
-                               pheromone=colony.tau)
+                return RawPlan(
+                    np.zeros(0, dtype=np.int64), iterations=it, history=history, pheromone=colony.tau
+                )
             history.append(colony.best_length)
             improved = colony.best_length < before - 1e-12
             since = 0 if improved else since + 1

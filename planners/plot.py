@@ -21,8 +21,14 @@ def _cells(path: Any) -> list:
     return [tuple(c) for c in cells]
 
 
-def plot_paths(grid: GridMap, paths: Mapping[str, Any] | None = None, start: Sequence[int] | None = None,
-               goal: Sequence[int] | None = None, title: str | None = None, smoothed: bool = False):
+def plot_paths(
+    grid: GridMap,
+    paths: Mapping[str, Any] | None = None,
+    start: Sequence[int] | None = None,
+    goal: Sequence[int] | None = None,
+    title: str | None = None,
+    smoothed: bool = False,
+):
     """Map with paths drawn on top.
 
     Parameters
@@ -51,8 +57,9 @@ def plot_paths(grid: GridMap, paths: Mapping[str, Any] | None = None, start: Seq
     if grid.ndim == 2:
         ax.imshow(grid.blocked, cmap="Greys", origin="upper", interpolation="nearest", vmin=0, vmax=1)
     else:
-        image = ax.imshow(grid.blocked.mean(axis=0), cmap="Greys", origin="upper", interpolation="nearest",
-                          vmin=0, vmax=1)
+        image = ax.imshow(
+            grid.blocked.mean(axis=0), cmap="Greys", origin="upper", interpolation="nearest", vmin=0, vmax=1
+        )
         fig.colorbar(image, ax=ax, label="blocked fraction over z", shrink=0.8)
     colours = ["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:cyan"]
     for k, (label, item) in enumerate((paths or {}).items()):

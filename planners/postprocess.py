@@ -19,15 +19,22 @@ from numba import njit
 
 from .grid import GridMap
 
-__all__ = ["remove_loops", "path_length_indices", "line_of_sight", "shortcut", "rasterize",
-           "euclidean_length", "direction_lookup"]
+__all__ = [
+    "remove_loops",
+    "path_length_indices",
+    "line_of_sight",
+    "shortcut",
+    "rasterize",
+    "euclidean_length",
+    "direction_lookup",
+]
 
 
 def direction_lookup(grid: GridMap) -> np.ndarray:
     """Map the code ``Σ (d_i + 1)·3^i`` of a unit step d (coordinate order) to its direction slot."""
-    lookup = np.full(3 ** grid.ndim, -1, dtype=np.int64)
+    lookup = np.full(3**grid.ndim, -1, dtype=np.int64)
     for k, d in enumerate(grid.dirs):
-        code = sum((int(v) + 1) * 3 ** i for i, v in enumerate(d))
+        code = sum((int(v) + 1) * 3**i for i, v in enumerate(d))
         lookup[code] = k
     return lookup
 
@@ -157,7 +164,7 @@ def path_length_indices(grid: GridMap, path: Sequence[int] | np.ndarray) -> floa
         return 0.0
     coords = np.stack(np.unravel_index(arr, grid.shape), axis=1)
     steps = np.diff(coords, axis=0)
-    return float(np.sqrt((steps ** 2).sum(axis=1)).sum())
+    return float(np.sqrt((steps**2).sum(axis=1)).sum())
 
 
 def line_of_sight(grid: GridMap, a: Sequence[int], b: Sequence[int]) -> bool:
@@ -165,8 +172,20 @@ def line_of_sight(grid: GridMap, a: Sequence[int], b: Sequence[int]) -> bool:
     if not (grid.is_free(a) and grid.is_free(b)):
         return False
     w, h, nd = _dims(grid)
-    return _segment(grid.neighbours, direction_lookup(grid), w, h, nd, grid.index(a), grid.index(b),
-                    np.empty(0, np.int64), 0) >= 0
+    return (
+        _segment(
+            grid.neighbours,
+            direction_lookup(grid),
+            w,
+            h,
+            nd,
+            grid.index(a),
+            grid.index(b),
+            np.empty(0, np.int64),
+            0,
+        )
+        >= 0
+    )
 
 
 def shortcut(grid: GridMap, path: Sequence[int] | np.ndarray, lookahead: int = 12) -> np.ndarray:

@@ -24,17 +24,45 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from dmeda_ctrl.options import require_bool, require_in_range, require_int, require_nonnegative, require_positive
+from dmeda_ctrl.options import (
+    require_in_range,
+    require_int,
+    require_nonnegative,
+    require_positive,
+)
 
 from .base import Planner, PlanningProblem, RawPlan, Termination
-from .postprocess import _coords, _segment, direction_lookup, path_length_indices, rasterize, remove_loops, shortcut
+from .postprocess import (
+    _coords,
+    _segment,
+    direction_lookup,
+    path_length_indices,
+    rasterize,
+    remove_loops,
+    shortcut,
+)
 
 __all__ = ["PSORRTOptions", "PSORRTPlanner", "rrt_tree"]
 
 
 @njit(cache=True)
-def rrt_tree(nbr, lookup, w, h, ndim, free_cells, start, goal, goal_bias, step, max_samples, seed,
-             nodes, parent, in_tree):
+def rrt_tree(
+    nbr,
+    lookup,
+    w,
+    h,
+    ndim,
+    free_cells,
+    start,
+    goal,
+    goal_bias,
+    step,
+    max_samples,
+    seed,
+    nodes,
+    parent,
+    in_tree,
+):
     """Grow a grid RRT; returns the node count if the goal was reached (goal = last node), else -count.
 
     Tree edges are unit moves: an extension walks from the nearest node towards the sample
@@ -149,15 +177,30 @@ class PSORRTPlanner(Planner):
     Options = PSORRTOptions
     default_termination = Termination(max_iterations=6, stagnation=3)
 
-    def _rrt_path(self, problem: PlanningProblem, bias: float, step: float, rng: np.random.Generator,
-                  bufs: tuple) -> np.ndarray | None:
+    def _rrt_path(
+        self, problem: PlanningProblem, bias: float, step: float, rng: np.random.Generator, bufs: tuple
+    ) -> np.ndarray | None:
         grid = problem.grid
         nodes, parent, free_cells, lookup = bufs
         in_tree = np.zeros(grid.n_cells, dtype=np.uint8)
         w, h = int(grid.size[0]), int(grid.size[1])
-        count = rrt_tree(grid.neighbours, lookup, w, h, grid.ndim, free_cells, problem.start_index,
-                         problem.goal_index, float(bias), float(step), self.options.max_samples,
-                         int(rng.integers(0, 2**31 - 1)), nodes, parent, in_tree)
+        count = rrt_tree(
+            grid.neighbours,
+            lookup,
+            w,
+            h,
+            grid.ndim,
+            free_cells,
+            problem.start_index,
+            problem.goal_index,
+            float(bias),
+            float(step),
+            self.options.max_samples,
+            int(rng.integers(0, 2**31 - 1)),
+            nodes,
+            parent,
+            in_tree,
+        )
         if count <= 0:
             return None
         chain = [count - 1]
@@ -167,15 +210,20 @@ class PSORRTPlanner(Planner):
         short = rasterize(grid, shortcut(grid, cells))
         return short if short is not None else cells
 
-    def _solve(self, problem: PlanningProblem, rng: np.random.Generator,
-               pheromone: np.ndarray | None) -> RawPlan:
+    def _solve(
+        self, problem: PlanningProblem, rng: np.random.Generator, pheromone: np.ndarray | None
+    ) -> RawPlan:
         o = self.options
         grid = problem.grid
         t0 = time.perf_counter()
         free_cells = np.flatnonzero(~grid.blocked.ravel()).astype(np.int64)
         cap = grid.n_cells + 8 * sum(grid.size) + 64
-        bufs = (np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.int64),
-                free_cells, direction_lookup(grid))
+        bufs = (
+            np.zeros(cap, dtype=np.int64),
+            np.zeros(cap, dtype=np.int64),
+            free_cells,
+            direction_lookup(grid),
+        )
         lo = np.array([o.goal_bias_range[0], o.step_range[0]])
         hi = np.array([o.goal_bias_range[1], o.step_range[1]])
         span = np.maximum(hi - lo, 1e-12)

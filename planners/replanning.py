@@ -68,10 +68,17 @@ class ReplanningResult:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (without the obstacle trace)."""
-        return {"success": self.success, "replans": self.replans, "steps": self.steps, "waits": self.waits,
-                "length": self.length, "path": [list(c) for c in self.path],
-                "planning_time_ms": self.planning_time_ms, "algorithm": self.algorithm,
-                "heuristic": self.heuristic}
+        return {
+            "success": self.success,
+            "replans": self.replans,
+            "steps": self.steps,
+            "waits": self.waits,
+            "length": self.length,
+            "path": [list(c) for c in self.path],
+            "planning_time_ms": self.planning_time_ms,
+            "algorithm": self.algorithm,
+            "heuristic": self.heuristic,
+        }
 
 
 def step_cells(a: Sequence[int], b: Sequence[int]) -> list[tuple[int, ...]]:
@@ -89,10 +96,18 @@ def _blocked(path: list, occupied: set) -> bool:
     return any(c in occupied for a, b in zip(path[:-1], path[1:]) for c in step_cells(a, b))
 
 
-def replan_dynamic(grid: GridMap, start: Sequence[int], goal: Sequence[int], algorithm: str = "de-mmaco",
-                   n_obstacles: int = 5, seed: int | np.random.Generator | None = 0,
-                   max_steps: int | None = None, stay_probability: float = 0.2, warm_start: bool = True,
-                   options: Mapping[str, Any] | None = None) -> ReplanningResult:
+def replan_dynamic(
+    grid: GridMap,
+    start: Sequence[int],
+    goal: Sequence[int],
+    algorithm: str = "de-mmaco",
+    n_obstacles: int = 5,
+    seed: int | np.random.Generator | None = 0,
+    max_steps: int | None = None,
+    stay_probability: float = 0.2,
+    warm_start: bool = True,
+    options: Mapping[str, Any] | None = None,
+) -> ReplanningResult:
     """Follow a planned path while *n_obstacles* cells wander; replan when the path is blocked.
 
     Parameters
@@ -131,12 +146,15 @@ def replan_dynamic(grid: GridMap, start: Sequence[int], goal: Sequence[int], alg
     free = [c for c in grid.cells(np.flatnonzero(~grid.blocked.ravel())) if c not in (start, goal)]
     if len(free) < n_obstacles:
         raise ConfigError(f"{n_obstacles} moving obstacles do not fit in {len(free)} free cells")
-    obstacles = [free[i] for i in rng.choice(len(free), size=n_obstacles, replace=False)] if n_obstacles else []
+    obstacles = (
+        [free[i] for i in rng.choice(len(free), size=n_obstacles, replace=False)] if n_obstacles else []
+    )
 
     def plan(from_cell, pheromone):
         dyn = grid.with_blocked([o for o in obstacles if o != from_cell and o != goal]) if obstacles else grid
-        res = algo.solve(PlanningProblem(dyn, from_cell, goal), seed=rng,
-                         pheromone=pheromone if warm_start else None)
+        res = algo.solve(
+            PlanningProblem(dyn, from_cell, goal), seed=rng, pheromone=pheromone if warm_start else None
+        )
         return res
 
     res = plan(start, None)
@@ -153,8 +171,11 @@ def replan_dynamic(grid: GridMap, start: Sequence[int], goal: Sequence[int], alg
         for i, o in enumerate(obstacles):
             if rng.random() < stay_probability:
                 continue
-            moves = [c for c in grid.cells(grid.neighbours[grid.index(o)][grid.neighbours[grid.index(o)] >= 0])
-                     if c not in occupied_now and c != pos and c != goal]
+            moves = [
+                c
+                for c in grid.cells(grid.neighbours[grid.index(o)][grid.neighbours[grid.index(o)] >= 0])
+                if c not in occupied_now and c != pos and c != goal
+            ]
             if moves:
                 new = moves[int(rng.integers(len(moves)))]
                 occupied_now.discard(o)
@@ -176,6 +197,15 @@ def replan_dynamic(grid: GridMap, start: Sequence[int], goal: Sequence[int], alg
         else:
             waits += 1
     length = float(sum(math.dist(a, b) for a, b in zip(travelled[:-1], travelled[1:])))
-    return ReplanningResult(success=pos == goal, replans=replans, steps=steps, waits=waits, length=length,
-                            path=travelled, planning_time_ms=time_ms, algorithm=algo.name,
-                            heuristic=algo.heuristic, obstacles=trace)
+    return ReplanningResult(
+        success=pos == goal,
+        replans=replans,
+        steps=steps,
+        waits=waits,
+        length=length,
+        path=travelled,
+        planning_time_ms=time_ms,
+        algorithm=algo.name,
+        heuristic=algo.heuristic,
+        obstacles=trace,
+    )

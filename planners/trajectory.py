@@ -24,7 +24,6 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -93,8 +92,18 @@ def reference_table(traj: TrajectoryResult) -> ReferenceTable:
     -------
     ReferenceTable
     """
-    return ReferenceTable(traj.t, traj.x, traj.y, traj.theta, traj.v, traj.omega, traj.dv, traj.domega,
-                          meta=dict(traj.meta), name=str(traj.meta.get("name", "planned")))
+    return ReferenceTable(
+        traj.t,
+        traj.x,
+        traj.y,
+        traj.theta,
+        traj.v,
+        traj.omega,
+        traj.dv,
+        traj.domega,
+        meta=dict(traj.meta),
+        name=str(traj.meta.get("name", "planned")),
+    )
 
 
 def _spline(points: np.ndarray):
@@ -122,10 +131,18 @@ def _collisions(spl, s_end: float, grid: GridMap, cell: float, origin: np.ndarra
     return s[bad]
 
 
-def trajectory_from_path(path: Sequence[Sequence[int]], cell_size: float = 1.0, v_max: float = 0.5,
-                         a_max: float = 0.5, omega_max: float = 1.0, dt: float = 0.05,
-                         grid: GridMap | None = None, waypoints: Sequence[Sequence[int]] | None = None,
-                         origin: Sequence[float] = (0.0, 0.0), meta: dict | None = None) -> TrajectoryResult:
+def trajectory_from_path(
+    path: Sequence[Sequence[int]],
+    cell_size: float = 1.0,
+    v_max: float = 0.5,
+    a_max: float = 0.5,
+    omega_max: float = 1.0,
+    dt: float = 0.05,
+    grid: GridMap | None = None,
+    waypoints: Sequence[Sequence[int]] | None = None,
+    origin: Sequence[float] = (0.0, 0.0),
+    meta: dict | None = None,
+) -> TrajectoryResult:
     """Time-parameterised reference along a 2-D cell path.
 
     Parameters
@@ -148,8 +165,13 @@ def trajectory_from_path(path: Sequence[Sequence[int]], cell_size: float = 1.0, 
     meta : dict, optional
         Extra entries for the ``meta`` field.
     """
-    for name, value in (("cell_size", cell_size), ("v_max", v_max), ("a_max", a_max),
-                        ("omega_max", omega_max), ("dt", dt)):
+    for name, value in (
+        ("cell_size", cell_size),
+        ("v_max", v_max),
+        ("a_max", a_max),
+        ("omega_max", omega_max),
+        ("dt", dt),
+    ):
         require_positive(name, value)
     cells = [tuple(int(c) for c in p) for p in path]
     if any(len(c) != 2 for c in cells):
@@ -166,8 +188,10 @@ def trajectory_from_path(path: Sequence[Sequence[int]], cell_size: float = 1.0, 
             waypoints = grid.cells(way_idx)
         else:
             waypoints = dedup
-    knots = sorted({pos_of[tuple(int(c) for c in w)] for w in waypoints if tuple(int(c) for c in w) in pos_of}
-                   | {0, len(dedup) - 1})
+    knots = sorted(
+        {pos_of[tuple(int(c) for c in w)] for w in waypoints if tuple(int(c) for c in w) in pos_of}
+        | {0, len(dedup) - 1}
+    )
     org = np.asarray(origin, dtype=float)
     pts_all = np.asarray(dedup, dtype=float) * cell_size + org
     collision_free = True
@@ -194,14 +218,39 @@ def trajectory_from_path(path: Sequence[Sequence[int]], cell_size: float = 1.0, 
         knots = sorted(new)
     else:
         collision_free = False
-    return _time_parameterise(spl, s_knots[-1], v_max, a_max, omega_max, dt, pts, collision_free,
-                              dict(meta or {}, cell_size=cell_size, v_max=v_max, a_max=a_max,
-                                   omega_max=omega_max, dt=dt, path=[list(c) for c in dedup],
-                                   waypoints=[list(map(int, dedup[k])) for k in knots]))
+    return _time_parameterise(
+        spl,
+        s_knots[-1],
+        v_max,
+        a_max,
+        omega_max,
+        dt,
+        pts,
+        collision_free,
+        dict(
+            meta or {},
+            cell_size=cell_size,
+            v_max=v_max,
+            a_max=a_max,
+            omega_max=omega_max,
+            dt=dt,
+            path=[list(c) for c in dedup],
+            waypoints=[list(map(int, dedup[k])) for k in knots],
+        ),
+    )
 
 
-def _time_parameterise(spl, s_end: float, v_max: float, a_max: float, omega_max: float, dt: float,
-                       pts: np.ndarray, collision_free: bool, meta: dict) -> TrajectoryResult:
+def _time_parameterise(
+    spl,
+    s_end: float,
+    v_max: float,
+    a_max: float,
+    omega_max: float,
+    dt: float,
+    pts: np.ndarray,
+    collision_free: bool,
+    meta: dict,
+) -> TrajectoryResult:
     n = max(int(math.ceil(s_end / 0.005)) + 1, 50)
     s = np.linspace(0.0, s_end, n)
     d1 = spl(s, 1)
@@ -230,11 +279,26 @@ def _time_parameterise(spl, s_end: float, v_max: float, a_max: float, omega_max:
     omega_t = np.interp(s_t, s, kappa) * v_t
     dv = np.gradient(v_t, t)
     domega = np.gradient(omega_t, t)
-    return TrajectoryResult(t=t, x=xy[:, 0], y=xy[:, 1], theta=heading, v=v_t, omega=omega_t, dv=dv,
-                            domega=domega, waypoints=[tuple(map(float, p)) for p in pts],
-                            collision_free=collision_free, length=float(arc[-1]), duration=duration,
-                            meta=dict(meta, source="dmeda_ctrl.planners.trajectory",
-                                      collision_free=collision_free, length=float(arc[-1])))
+    return TrajectoryResult(
+        t=t,
+        x=xy[:, 0],
+        y=xy[:, 1],
+        theta=heading,
+        v=v_t,
+        omega=omega_t,
+        dv=dv,
+        domega=domega,
+        waypoints=[tuple(map(float, p)) for p in pts],
+        collision_free=collision_free,
+        length=float(arc[-1]),
+        duration=duration,
+        meta=dict(
+            meta,
+            source="dmeda_ctrl.planners.trajectory",
+            collision_free=collision_free,
+            length=float(arc[-1]),
+        ),
+    )
 
 
 def save_reference_json(traj: TrajectoryResult, path: str | os.PathLike[str]) -> Path:

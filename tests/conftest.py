@@ -43,8 +43,9 @@ _register_fixture_module("dmeda_fmu_test_cache", FIXTURES / "fmu" / "fmu_cache.p
 def run_cli(*args: str, check: bool = False, timeout: float = 600) -> subprocess.CompletedProcess:
     """Run ``dmeda ARGS`` in a subprocess with the current interpreter."""
     env = dict(os.environ, MPLBACKEND="Agg")
-    proc = subprocess.run([sys.executable, "-m", "dmeda_ctrl", *args], capture_output=True, text=True,
-                          env=env, timeout=timeout)
+    proc = subprocess.run(
+        [sys.executable, "-m", "dmeda_ctrl", *args], capture_output=True, text=True, env=env, timeout=timeout
+    )
     if check and proc.returncode != 0:
         raise AssertionError(f"dmeda {' '.join(args)} failed ({proc.returncode}):\n{proc.stderr}")
     return proc

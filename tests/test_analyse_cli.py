@@ -18,7 +18,9 @@ def test_observer_paper_gains(cli):
     d = _json(cli("analyse", "observer", "--beta1", "160", "--beta2", "110", "--json"))
     np.testing.assert_allclose(sorted(p[0] for p in d["poles"]), [-159.30952, -0.69048], rtol=1e-5)
     assert d["stable"] is True
-    assert d["disturbance_bandwidth_rad_s"] == pytest.approx(d["disturbance_bandwidth_analytic_rad_s"], rel=1e-8)
+    assert d["disturbance_bandwidth_rad_s"] == pytest.approx(
+        d["disturbance_bandwidth_analytic_rad_s"], rel=1e-8
+    )
     assert d["noise_gain_peak"] == pytest.approx(110 / 160)
     assert d["square_wave_error_max_linear"] == pytest.approx(5.0486, rel=1e-3)
 
@@ -32,8 +34,9 @@ def test_observer_sweep_and_bandwidth(cli):
 def test_kinematic_straight_line_and_unstable_choice(cli):
     d = _json(cli("analyse", "kinematic", "--v-ref", "0.5", "--json"))
     assert d["stable"] is True
-    np.testing.assert_allclose(sorted(p[0] for p in d["poles"]), sorted(p[0] for p in d["closed_form_poles"]),
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        sorted(p[0] for p in d["poles"]), sorted(p[0] for p in d["closed_form_poles"]), rtol=1e-9
+    )
     bad = _json(cli("analyse", "kinematic", "--v-ref", "-0.5", "--json"))  # reported, not a crash
     assert bad["stable"] is False and bad["verdict"] == "unstable"
 
@@ -46,11 +49,14 @@ def test_loop_margins(cli):
     assert d["channels"]["v"]["delay_margin_s"] == pytest.approx(0.0156, rel=0.02)
 
 
-@pytest.mark.parametrize("args,match", [
-    (("observer", "--beta1", "-160", "--beta2", "110"), "beta1 must be > 0"),
-    (("observer", "--sweep-bandwidth", "10:1:5"), "empty sweep range"),
-    (("kinematic", "--kx", "-1"), "kx must be > 0"),
-])
+@pytest.mark.parametrize(
+    "args,match",
+    [
+        (("observer", "--beta1", "-160", "--beta2", "110"), "beta1 must be > 0"),
+        (("observer", "--sweep-bandwidth", "10:1:5"), "empty sweep range"),
+        (("kinematic", "--kx", "-1"), "kx must be > 0"),
+    ],
+)
 def test_bad_input_exits_2(cli, args, match):
     proc = cli("analyse", *args)
     assert proc.returncode == 2

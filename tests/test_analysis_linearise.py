@@ -59,8 +59,13 @@ def test_bandwidth_parameterisation_gives_double_pole(w):
 
 
 def test_statespace_has_named_signals():
-    lin = linearise(eso_model().f, _eso_point(), states="z", inputs=("y", "u"),
-                    state_names=("z1_v", "z1_omega", "z2_v", "z2_omega"))
+    lin = linearise(
+        eso_model().f,
+        _eso_point(),
+        states="z",
+        inputs=("y", "u"),
+        state_names=("z1_v", "z1_omega", "z2_v", "z2_omega"),
+    )
     sys = lin.to_statespace()
     assert sys.state_labels == ["z1_v", "z1_omega", "z2_v", "z2_omega"]
     assert sys.input_labels == ["y[0]", "y[1]", "u[0]", "u[1]"]
@@ -71,7 +76,9 @@ def test_statespace_has_named_signals():
 def test_straight_line_kinematic_poles_known_answer(v_ref):
     gains = KinematicGains()
     lin = kinematic_error_model(gains, v_ref)
-    expected = _sorted(np.concatenate(([-gains.kx], np.roots([1.0, v_ref * gains.ktheta, v_ref ** 2 * gains.ky]))))
+    expected = _sorted(
+        np.concatenate(([-gains.kx], np.roots([1.0, v_ref * gains.ktheta, v_ref**2 * gains.ky])))
+    )
     np.testing.assert_allclose(_sorted(lin.eigenvalues), expected, rtol=1e-9)
     np.testing.assert_allclose(_sorted(straight_line_kinematic_poles(gains, v_ref)), expected, rtol=1e-12)
 
@@ -90,7 +97,9 @@ def test_plant_jacobians_match_finite_differences():
     plant = plant_model()
     rng = np.random.default_rng(7)
     for _ in range(3):
-        x = np.array([*rng.normal(size=2), rng.uniform(-3, 3), rng.uniform(0.05, 1.0), rng.uniform(0.05, 0.5)])
+        x = np.array(
+            [*rng.normal(size=2), rng.uniform(-3, 3), rng.uniform(0.05, 1.0), rng.uniform(0.05, 0.5)]
+        )
         point = {"x": x, "u": rng.normal(size=2), "p": plant.p0, "w": rng.normal(size=5)}
         lin = linearise(plant.f, point, states="x", inputs=("u", "w"))
         A, B = finite_difference_jacobians(plant.f, point, states="x", inputs=("u", "w"), step=1e-7)
@@ -126,8 +135,9 @@ def test_kinematic_linear_response_matches_nonlinear_for_small_errors():
     t = np.linspace(0.0, 4.0, 41)
 
     def discrepancy(e0):
-        sol = solve_ivp(lambda _t, e: np.asarray(f(e, np.zeros(2))).ravel(), (0, 4), e0, t_eval=t,
-                        rtol=1e-12, atol=1e-16)
+        sol = solve_ivp(
+            lambda _t, e: np.asarray(f(e, np.zeros(2))).ravel(), (0, 4), e0, t_eval=t, rtol=1e-12, atol=1e-16
+        )
         linear = np.array([scipy.linalg.expm(lin.A * tk) @ e0 for tk in t])
         return np.abs(sol.y.T - linear).max()
 
@@ -198,7 +208,9 @@ def test_full_loop_with_friction_small_signal_instability_band_is_reported():
     cfg0 = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, friction=(0.0, 0.0, 0.0)))
     st0 = stability(tracking_error_model(cfg0, eso=ESOGains.from_bandwidth(5.0)), lyapunov=False)
     assert st0.verdict == "stable"  # without friction: separation, kinematic poles + ESO + K_f poles
-    expected = np.concatenate((straight_line_kinematic_poles(cfg0.kinematic, 0.5), [-5, -5, -5, -5, -100, -100]))
+    expected = np.concatenate(
+        (straight_line_kinematic_poles(cfg0.kinematic, 0.5), [-5, -5, -5, -5, -100, -100])
+    )
     np.testing.assert_allclose(np.sort(st0.eigenvalues.real), np.sort(expected.real), rtol=1e-5, atol=1e-6)
 
 

@@ -38,7 +38,9 @@ def test_cut_loop_equals_closed_form(frictionless_loops):
 
 def test_closed_velocity_loop_separates(frictionless_loops):
     ev = np.sort(frictionless_loops.closed_loop.eigenvalues.real)
-    expected = np.sort(np.concatenate([[-100.0, -100.0], np.roots([1, 160, 110]), np.roots([1, 160, 110])]).real)
+    expected = np.sort(
+        np.concatenate([[-100.0, -100.0], np.roots([1, 160, 110]), np.roots([1, 160, 110])]).real
+    )
     np.testing.assert_allclose(ev, expected, rtol=1e-7)
     assert frictionless_loops.stable
 

@@ -31,14 +31,18 @@ GAINS = [(160.0, 110.0), (40.0, 400.0), (2.0, 100.0), (0.5, 3.0), (300.0, 2.5e4)
 @pytest.mark.parametrize("beta1,beta2", GAINS)
 def test_disturbance_bandwidth_equals_analytic_minus_3db(beta1, beta2):
     a = analyse_observer(ESOGains(beta1, beta2))
-    assert a.disturbance_bandwidth_rad_s == pytest.approx(analytic_disturbance_bandwidth(beta1, beta2), rel=1e-8)
+    assert a.disturbance_bandwidth_rad_s == pytest.approx(
+        analytic_disturbance_bandwidth(beta1, beta2), rel=1e-8
+    )
     assert a.disturbance_bandwidth_analytic_rad_s == pytest.approx(a.disturbance_bandwidth_rad_s, rel=1e-8)
     # the textbook half-power form (c = 1) is where |G| = 1/sqrt(2) exactly
     wb = analytic_disturbance_bandwidth(beta1, beta2, dbdrop=None)
     g = abs(complex(np.squeeze(disturbance_transfer(beta1, beta2)(1j * wb))))
     assert g == pytest.approx(1 / math.sqrt(2), rel=1e-12)
     wn, zeta = math.sqrt(beta2), beta1 / (2 * math.sqrt(beta2))
-    assert wb == pytest.approx(wn * math.sqrt(1 - 2 * zeta ** 2 + math.sqrt((1 - 2 * zeta ** 2) ** 2 + 1)), rel=1e-14)
+    assert wb == pytest.approx(
+        wn * math.sqrt(1 - 2 * zeta**2 + math.sqrt((1 - 2 * zeta**2) ** 2 + 1)), rel=1e-14
+    )
 
 
 @pytest.mark.parametrize("beta1,beta2", GAINS)
@@ -93,7 +97,7 @@ def test_square_wave_error_simulated_agrees_with_linear_prediction():
 def test_fal_studied_through_linear_zone_gain():
     g = ESOGains(160.0, 110.0, alpha=0.5, delta=0.01)
     a = analyse_observer(g)
-    assert a.beta2 == pytest.approx(110.0 * 0.01 ** -0.5)
+    assert a.beta2 == pytest.approx(110.0 * 0.01**-0.5)
     np.testing.assert_allclose(np.sort(a.poles.real), np.sort(np.roots([1, 160.0, a.beta2]).real), rtol=1e-12)
     assert any("fal" in n for n in a.notes)
 
@@ -129,8 +133,17 @@ def test_recommendation_rules():
     assert control_noise_peak(100.0, 200.0, 1e4) > 110.0
 
 
-@pytest.mark.parametrize("text,match", [("1:10", "LO:HI:N"), ("a:b:c", "numbers"), ("10:1:3", "LO > HI"),
-                                        ("1:10:0", "N must be"), ("-1:10:3", "> 0"), ("1:nan:3", "finite")])
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("1:10", "LO:HI:N"),
+        ("a:b:c", "numbers"),
+        ("10:1:3", "LO > HI"),
+        ("1:10:0", "N must be"),
+        ("-1:10:3", "> 0"),
+        ("1:nan:3", "finite"),
+    ],
+)
 def test_sweep_range_errors(text, match):
     with pytest.raises(AnalysisError, match=match):
         parse_sweep_range(text)
@@ -142,8 +155,10 @@ def test_sweep_range_values():
         observer_sweep([])
 
 
-@pytest.mark.parametrize("b1,b2,match", [(-1.0, 110.0, "beta1 must be > 0"), (160.0, float("nan"), "beta2 must be"),
-                                         (0.0, 1.0, "beta1")])
+@pytest.mark.parametrize(
+    "b1,b2,match",
+    [(-1.0, 110.0, "beta1 must be > 0"), (160.0, float("nan"), "beta2 must be"), (0.0, 1.0, "beta1")],
+)
 def test_bad_gains(b1, b2, match):
     with pytest.raises(ConfigError, match=match):
         eso_gains(b1, b2)

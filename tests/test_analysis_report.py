@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from dmeda_ctrl.analysis.report import eso_choice, write_report
-from dmeda_ctrl.demo.analysis import analysis_stage
+from dmeda_ctrl.analysis.report import eso_choice
 from dmeda_ctrl.config import ESOGains, default_config
+from dmeda_ctrl.demo.analysis import analysis_stage
 from dmeda_ctrl.errors import AnalysisError
 
 
@@ -39,8 +39,14 @@ def test_report_is_self_contained_and_says_what_matters(stage):
     assert len(images) >= 6
     img = Image.open(io.BytesIO(base64.b64decode(images[0])))
     assert img.size[0] >= 500
-    for needle in ("Why the paper's ESO gains estimate the disturbance slowly", "phase margin",
-                   "delay margin", "Recommended choice", "Nyquist", "−0.6905"[1:]):
+    for needle in (
+        "Why the paper's ESO gains estimate the disturbance slowly",
+        "phase margin",
+        "delay margin",
+        "Recommended choice",
+        "Nyquist",
+        "−0.6905"[1:],
+    ):
         assert needle in html, needle
     s = json.loads((out / "report" / "summary.json").read_text())
     assert s["verdict"] == "stable" and s["stable"] is True
@@ -49,7 +55,9 @@ def test_report_is_self_contained_and_says_what_matters(stage):
     paper = s["observer"]["paper (β1=160, β2=110)"]
     assert paper["slowest_time_constant_s"] == pytest.approx(1.44827, rel=1e-4)
     # nonlinear square-wave error (120 s quick run) matches the exact linear value
-    assert paper["square_wave_error_max_simulated"] == pytest.approx(paper["square_wave_error_max_linear"], rel=0.01)
+    assert paper["square_wave_error_max_simulated"] == pytest.approx(
+        paper["square_wave_error_max_linear"], rel=0.01
+    )
     assert s["recommendation"]["bandwidth_rad_s"] == 40.0
 
 

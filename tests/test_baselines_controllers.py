@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from dmeda_ctrl.bench.tuning import TuningProblem, TuningScenario
 from dmeda_ctrl.errors import ConfigError, ModelError
 from dmeda_ctrl.models.baselines import (
     BASELINE_NAMES,
@@ -20,7 +21,6 @@ from dmeda_ctrl.models.baselines import (
 )
 from dmeda_ctrl.models.closed_loop import closed_loop
 from dmeda_ctrl.models.simulate import simulate
-from dmeda_ctrl.bench.tuning import TuningProblem, TuningScenario
 from dmeda_ctrl.models.velocity import available_velocity_controllers, get_velocity_controller
 
 #: Steady position error bound (t >= 5 s) of every tuned baseline under the paper's constant
@@ -80,9 +80,21 @@ def test_pid_disturbance_estimate_matches_true_disturbance():
 
 
 def test_disturbance_estimate_function_formulas():
-    k = np.array([baseline_gains("ga-smc")[n] for n in
-                  ("smc_lambda_v", "smc_k_v", "smc_phi_v", "smc_eta_v",
-                   "smc_lambda_omega", "smc_k_omega", "smc_phi_omega", "smc_eta_omega")])
+    k = np.array(
+        [
+            baseline_gains("ga-smc")[n]
+            for n in (
+                "smc_lambda_v",
+                "smc_k_v",
+                "smc_phi_v",
+                "smc_eta_v",
+                "smc_lambda_omega",
+                "smc_k_omega",
+                "smc_phi_omega",
+                "smc_eta_omega",
+            )
+        ]
+    )
     f = disturbance_estimate_function("ga-smc")
     xc, y, vc = np.array([0.01, -0.02]), np.array([0.5, 0.1]), np.array([0.5001, 0.1])
     e = vc - y

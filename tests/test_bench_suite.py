@@ -14,10 +14,27 @@ from dmeda_ctrl.bench.results import mean_std, wilcoxon_p
 from dmeda_ctrl.bench.runner import Executor, task_seeds
 from dmeda_ctrl.errors import ConfigError
 
-FIGURES = ("fig7_convergence.png", "fig8_paths.png", "fig9_tracking.png", "fig10_disturbance.png",
-           "fig11_velocity.png")
-TABLES = ("table1", "fig7", "fig8", "fig9", "fig10", "fig11", "table2_control", "table2_planning",
-          "table2_timing", "speed_timing", "planning", "planning_timing")
+FIGURES = (
+    "fig7_convergence.png",
+    "fig8_paths.png",
+    "fig9_tracking.png",
+    "fig10_disturbance.png",
+    "fig11_velocity.png",
+)
+TABLES = (
+    "table1",
+    "fig7",
+    "fig8",
+    "fig9",
+    "fig10",
+    "fig11",
+    "table2_control",
+    "table2_planning",
+    "table2_timing",
+    "speed_timing",
+    "planning",
+    "planning_timing",
+)
 
 
 @pytest.fixture(scope="module")
@@ -74,23 +91,31 @@ def test_same_seed_identical_csvs_serial_vs_process_pool(quick_all, tmp_path):
     run_bench(["fig8", "fig10", "fig11"], again, quick=True, seed=7, executor=Executor("serial"))
     for name in ("fig8", "fig10", "fig11"):
         assert filecmp.cmp(out / "tables" / f"{name}.csv", again / "tables" / f"{name}.csv", shallow=False)
-        assert filecmp.cmp(out / "raw" / f"{name}_runs.csv", again / "raw" / f"{name}_runs.csv", shallow=False)
+        assert filecmp.cmp(
+            out / "raw" / f"{name}_runs.csv", again / "raw" / f"{name}_runs.csv", shallow=False
+        )
 
 
 def test_different_seed_changes_the_runs(tmp_path):
     a = run_bench(["fig8"], tmp_path / "a", quick=True, seed=1)
     b = run_bench(["fig8"], tmp_path / "b", quick=True, seed=2)
-    assert (tmp_path / "a" / "raw" / "fig8_runs.csv").read_text() != (tmp_path / "b" / "raw" / "fig8_runs.csv").read_text()
+    assert (tmp_path / "a" / "raw" / "fig8_runs.csv").read_text() != (
+        tmp_path / "b" / "raw" / "fig8_runs.csv"
+    ).read_text()
     assert a.settings["seed"] == 1 and b.settings["seed"] == 2
 
 
 def test_dask_local_cluster_equals_process_pool(quick_all, tmp_path):
     distributed = pytest.importorskip("distributed")
     out, _ = quick_all
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
-        with Executor("dask", 1, client) as ex:
-            run_bench(["fig11"], tmp_path / "dask", quick=True, seed=7, executor=ex)
+    with (
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+        Executor("dask", 1, client) as ex,
+    ):
+        run_bench(["fig11"], tmp_path / "dask", quick=True, seed=7, executor=ex)
     for f in ("tables/fig11.csv", "raw/fig11_runs.csv"):
         assert filecmp.cmp(out / f, tmp_path / "dask" / f, shallow=False)
 

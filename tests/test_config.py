@@ -44,12 +44,13 @@ def test_bandwidth_parameterisation():
 
 def test_fal_linear_zone_gain():
     g = ESOGains(beta1=40, beta2=400, alpha=0.5, delta=0.04)
-    assert math.isclose(g.linear_zone_beta2, 400 * 0.04 ** -0.5)
+    assert math.isclose(g.linear_zone_beta2, 400 * 0.04**-0.5)
 
 
 def test_toml_round_trip(tmp_path):
-    cfg = Config(robot=RobotParameters(mass=25.0, friction=(1.0, 2.0, 3.0)),
-                 eso=ESOGains.from_bandwidth(12.5))
+    cfg = Config(
+        robot=RobotParameters(mass=25.0, friction=(1.0, 2.0, 3.0)), eso=ESOGains.from_bandwidth(12.5)
+    )
     path = tmp_path / "c.toml"
     path.write_text(config_to_toml(cfg))
     assert load_config(path) == cfg
@@ -81,14 +82,17 @@ def test_nan_rejected(tmp_path):
         load_config(path)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"mass": 0.0}, "mass must be > 0"),
-    ({"inertia": -1.0}, "inertia must be > 0"),
-    ({"wheel_radius": float("inf")}, "wheel_radius must be finite"),
-    ({"friction": (1.0, -1.0, 0.0)}, r"friction\[1\] must be >= 0"),
-    ({"disturbance": (1.0, 2.0)}, "disturbance must have 3 entries"),
-    ({"mass": "heavy"}, "mass must be a number"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"mass": 0.0}, "mass must be > 0"),
+        ({"inertia": -1.0}, "inertia must be > 0"),
+        ({"wheel_radius": float("inf")}, "wheel_radius must be finite"),
+        ({"friction": (1.0, -1.0, 0.0)}, r"friction\[1\] must be >= 0"),
+        ({"disturbance": (1.0, 2.0)}, "disturbance must have 3 entries"),
+        ({"mass": "heavy"}, "mass must be a number"),
+    ],
+)
 def test_impossible_robot_values(kwargs, match):
     with pytest.raises(ConfigError, match=match):
         RobotParameters(**kwargs)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.bench import continuous as bm
 from dmeda_ctrl.bench.paper_values import TABLE1, TABLE1_ALGORITHM_MAP
+from dmeda_ctrl.errors import ConfigError
 
 
 def test_paper_table_is_consistent():
@@ -22,11 +22,18 @@ def test_paper_table_is_consistent():
 
 
 def test_table1_small_equal_budgets_and_stats():
-    d = bm.table1(runs=3, dim=4, iterations=12, ants=8, algorithms=("de-mmaco", "pso", "cma-es"),
-                  functions=("sphere", "quartic"), seed=5)
+    d = bm.table1(
+        runs=3,
+        dim=4,
+        iterations=12,
+        ants=8,
+        algorithms=("de-mmaco", "pso", "cma-es"),
+        functions=("sphere", "quartic"),
+        seed=5,
+    )
     assert d["protocol"]["budget"] == 96
     for f, per in d["results"].items():
-        for a, r in per.items():
+        for _a, r in per.items():
             v = np.array(r["runs"])
             assert v.size == 3
             assert r["best"] == v.min() and r["worst"] == v.max()
@@ -41,7 +48,9 @@ def test_table1_small_equal_budgets_and_stats():
     assert s["runs_true"] == s["runs"]
     text = bm.format_table1(d)
     assert "sphere" in text and "de-mmaco" in text
-    again = bm.table1(runs=3, dim=4, iterations=12, ants=8, algorithms=("de-mmaco",), functions=("sphere",), seed=5)
+    again = bm.table1(
+        runs=3, dim=4, iterations=12, ants=8, algorithms=("de-mmaco",), functions=("sphere",), seed=5
+    )
     assert again["results"]["sphere"]["de-mmaco"]["runs"] == d["results"]["sphere"]["de-mmaco"]["runs"]
 
 
@@ -74,10 +83,13 @@ def test_bad_benchmark_input():
 
 
 def test_write_reports(tmp_path):
-    out = bm.write_reports(tmp_path / "bench", runs=2, dim=3, iterations=5, ants=6, algorithms=("pso", "acor"))
+    out = bm.write_reports(
+        tmp_path / "bench", runs=2, dim=3, iterations=5, ants=6, algorithms=("pso", "acor")
+    )
     for name in out["files"]:
         assert (tmp_path / "bench" / name).stat().st_size > 0
     assert set(out["table1_mean"]) == {"schwefel12", "quartic"}
     import json
+
     data = json.loads((tmp_path / "bench" / "table1.json").read_text())
     assert data["results"]["quartic"]["pso"]["mean"] == out["table1_mean"]["quartic"]["pso"]

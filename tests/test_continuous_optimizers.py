@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.optim import (OPTIMIZERS, Problem, Termination, minimize, optimizer, problem,
-                                            termination)
+from dmeda_ctrl.optim import OPTIMIZERS, Problem, Termination, minimize, optimizer, problem, termination
 from dmeda_ctrl.optim.base import Run
 
 ALGOS = ["de-mmaco", "acor", "pso", "ga", "pso-ga", "scipy-de", "cma-es"]
@@ -26,8 +25,16 @@ class _Recorder:
         def objective(X, rng):
             self.points.append(np.array(X, copy=True))
             return inner(X, rng)
-        return Problem(name=self.prob.name, dim=self.prob.dim, lower=self.prob.lower, upper=self.prob.upper,
-                       objective=objective, noisy=self.prob.noisy, noiseless=self.prob.noiseless)
+
+        return Problem(
+            name=self.prob.name,
+            dim=self.prob.dim,
+            lower=self.prob.lower,
+            upper=self.prob.upper,
+            objective=objective,
+            noisy=self.prob.noisy,
+            noiseless=self.prob.noiseless,
+        )
 
 
 def test_registry_has_every_algorithm():
@@ -42,11 +49,11 @@ def test_improves_respects_bounds_and_spends_exact_budget(algo):
     budget = 1003  # not a multiple of any population size
     res = optimizer(algo).minimize(prob, Termination(max_evaluations=budget), seed=3)
     pts = np.vstack(rec.points)
-    assert res.evaluations == budget == pts.shape[0]           # counted centrally and independently
+    assert res.evaluations == budget == pts.shape[0]  # counted centrally and independently
     assert np.all(pts >= prob.lower) and np.all(pts <= prob.upper)
     first = problem("sphere", 4).evaluate(pts[:20], np.random.default_rng(0)).min()
-    assert res.f_best < 0.01 * first                            # real progress from the first batch
-    assert np.all(np.diff(res.history[:, 2]) <= 0)              # best-so-far is monotone
+    assert res.f_best < 0.01 * first  # real progress from the first batch
+    assert np.all(np.diff(res.history[:, 2]) <= 0)  # best-so-far is monotone
     assert res.history[-1, 1] == budget
     assert np.all(res.x_best >= prob.lower) and np.all(res.x_best <= prob.upper)
 
@@ -82,8 +89,9 @@ def test_termination_criteria():
     prob = problem("sphere", 3)
     r = optimizer("pso").minimize(prob, Termination(max_iterations=7), seed=0)
     assert r.iterations == 7 and r.stop_reason == "max_iterations"
-    r = optimizer("de-mmaco", ants=10, archive=10).minimize(prob, Termination(max_evaluations=10**6, target=1e-3),
-                                                            seed=0)
+    r = optimizer("de-mmaco", ants=10, archive=10).minimize(
+        prob, Termination(max_evaluations=10**6, target=1e-3), seed=0
+    )
     assert r.f_best <= 1e-3 and r.stop_reason == "target" and r.evaluations < 10**6
     r = optimizer("random-search").minimize(prob, Termination(max_evaluations=10**6, stagnation=5), seed=0)
     assert r.stop_reason == "stagnation"

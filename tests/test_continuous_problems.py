@@ -32,10 +32,10 @@ def test_quartic_noise_is_uniform_and_noiseless_part_known():
     assert p.true_value(x[0]) == pytest.approx(1 + 2 + 3 + 4)
     vals = p.evaluate(np.zeros((4000, 4)), np.random.default_rng(1))
     assert vals.min() >= 0.0 and vals.max() < 1.0
-    assert vals.mean() == pytest.approx(0.5, abs=0.03)      # U[0,1): mean 1/2, sd 0.29/sqrt(4000)
+    assert vals.mean() == pytest.approx(0.5, abs=0.03)  # U[0,1): mean 1/2, sd 0.29/sqrt(4000)
     a = p.evaluate(np.zeros((5, 4)), np.random.default_rng(7))
     b = p.evaluate(np.zeros((5, 4)), np.random.default_rng(7))
-    np.testing.assert_array_equal(a, b)                      # noise drawn from the given Generator
+    np.testing.assert_array_equal(a, b)  # noise drawn from the given Generator
 
 
 def test_bent_cigar_and_discus_values():
@@ -44,9 +44,19 @@ def test_bent_cigar_and_discus_values():
     assert problem("discus", 3).evaluate(x, RNG)[0] == pytest.approx(4e6 + 10)
 
 
-@pytest.mark.parametrize("name, point", [("sphere", 0.0), ("rastrigin", 0.0), ("rosenbrock", 1.0),
-                                         ("ackley", 0.0), ("schwefel12", 0.0), ("quartic", 0.0),
-                                         ("bent_cigar", 0.0), ("discus", 0.0)])
+@pytest.mark.parametrize(
+    "name, point",
+    [
+        ("sphere", 0.0),
+        ("rastrigin", 0.0),
+        ("rosenbrock", 1.0),
+        ("ackley", 0.0),
+        ("schwefel12", 0.0),
+        ("quartic", 0.0),
+        ("bent_cigar", 0.0),
+        ("discus", 0.0),
+    ],
+)
 def test_optimum_is_zero(name, point):
     p = problem(name, 6)
     assert p.true_value(np.full(6, point)) == pytest.approx(0.0, abs=1e-12)

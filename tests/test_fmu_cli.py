@@ -4,16 +4,26 @@ from __future__ import annotations
 
 import json
 
+import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 import numpy as np
 import pytest
-
-import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 
 
 def test_export_validate_simulate_roundtrip(cli, tmp_path):
     out = tmp_path / "cl.fmu"
-    proc = cli("fmu", "export", "--kind", "closed-loop", "--fmi", "2", "--reference", "line",
-               "--out", str(out), "--json")
+    proc = cli(
+        "fmu",
+        "export",
+        "--kind",
+        "closed-loop",
+        "--fmi",
+        "2",
+        "--reference",
+        "line",
+        "--out",
+        str(out),
+        "--json",
+    )
     assert proc.returncode == 0, proc.stderr
     info = json.loads(proc.stdout)
     assert info["interface"] == "CoSimulation" and info["problems"] == [] and out.is_file()
@@ -30,8 +40,21 @@ def test_export_validate_simulate_roundtrip(cli, tmp_path):
 
 
 def test_cosim_json_and_compare(cli):
-    proc = cli("fmu", "cosim", str(cache.plant_fmu(3)), "--duration", "2", "--step", "0.001",
-               "--reference", "line", "--coupling", "stage", "--compare", "--json")
+    proc = cli(
+        "fmu",
+        "cosim",
+        str(cache.plant_fmu(3)),
+        "--duration",
+        "2",
+        "--step",
+        "0.001",
+        "--reference",
+        "line",
+        "--coupling",
+        "stage",
+        "--compare",
+        "--json",
+    )
     assert proc.returncode == 0, proc.stderr
     res = json.loads(proc.stdout)
     assert res["native_max_position_difference"] < 1e-9
@@ -45,16 +68,22 @@ def test_cosim_with_name_mapping(cli):
     assert json.loads(proc.stdout)["meta"]["interface"] == "CS"
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["fmu", "validate", "missing.fmu"], "FMU file not found"),
-    (["fmu", "export", "--kind", "plant", "--out", "x.zip"], "must end in .fmu"),
-    (["fmu", "export", "--kind", "closed-loop", "--reference", "spiral", "--out", "x.fmu"], "unknown reference"),
-    (["fmu", "cosim", "PLANT", "--map", "thetta=theta"], "did you mean 'theta'"),
-    (["fmu", "cosim", "PLANT", "--map", "novalue"], "--map must be NAME=VALUE"),
-    (["fmu", "simulate", "PLANT", "--set", "speed=1"], "no variable named 'speed'"),
-    (["fmu", "simulate", "PLANT", "--step", "-1"], "step must be a positive"),
-    (["fmu", "export", "--kind", "gizmo", "--out", "x.fmu"], "invalid choice"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["fmu", "validate", "missing.fmu"], "FMU file not found"),
+        (["fmu", "export", "--kind", "plant", "--out", "x.zip"], "must end in .fmu"),
+        (
+            ["fmu", "export", "--kind", "closed-loop", "--reference", "spiral", "--out", "x.fmu"],
+            "unknown reference",
+        ),
+        (["fmu", "cosim", "PLANT", "--map", "thetta=theta"], "did you mean 'theta'"),
+        (["fmu", "cosim", "PLANT", "--map", "novalue"], "--map must be NAME=VALUE"),
+        (["fmu", "simulate", "PLANT", "--set", "speed=1"], "no variable named 'speed'"),
+        (["fmu", "simulate", "PLANT", "--step", "-1"], "step must be a positive"),
+        (["fmu", "export", "--kind", "gizmo", "--out", "x.fmu"], "invalid choice"),
+    ],
+)
 def test_bad_input_is_one_line_exit_2(cli, tmp_path, argv, message):
     argv = [str(cache.plant_fmu(3)) if a == "PLANT" else a for a in argv]
     argv = [str(tmp_path / a) if a.endswith((".fmu", ".zip")) and "/" not in a else a for a in argv]

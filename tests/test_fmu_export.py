@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import zipfile
 
+import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 import numpy as np
 import pytest
 
 from dmeda_ctrl.config import RobotParameters
 from dmeda_ctrl.errors import FMUError, FMUInputError
 
-import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 STATES = ("x", "y", "theta", "v", "omega")
 
 
@@ -49,8 +49,9 @@ def test_plant_fmu_variables_and_defaults(fmi):
 def test_every_written_fmu_validates():
     from fmpy.validation import validate_fmu
 
-    paths = [cache.plant_fmu(3), cache.plant_fmu(2)] + [cache.closed_loop_fmu(r, f)
-                                                        for r in ("line", "circle") for f in (3, 2)]
+    paths = [cache.plant_fmu(3), cache.plant_fmu(2)] + [
+        cache.closed_loop_fmu(r, f) for r in ("line", "circle") for f in (3, 2)
+    ]
     for path in paths:
         assert validate_fmu(str(path)) == [], path.name
         with zipfile.ZipFile(path) as zf:
@@ -74,9 +75,14 @@ def test_plant_me_fmpy_cvode_matches_casadi_cvodes(case):
 
     tab_t, tab_u = _torque_tables(10.0)[case]
     x0 = [0.1, -0.2, 0.3, 0.1, 0.0]
-    res = simulate_with_fmpy(cache.plant_fmu(3), duration=10.0, step=0.01, tolerance=1e-10,
-                             start_values=dict(zip(STATES, x0)),
-                             input=input_table(tab_t, tau_r=tab_u[:, 0], tau_l=tab_u[:, 1]))
+    res = simulate_with_fmpy(
+        cache.plant_fmu(3),
+        duration=10.0,
+        step=0.01,
+        tolerance=1e-10,
+        start_values=dict(zip(STATES, x0)),
+        input=input_table(tab_t, tau_r=tab_u[:, 0], tau_l=tab_u[:, 1]),
+    )
     t, fmu = _states(res)
     assert t[-1] == pytest.approx(10.0) and t.size == 1001
     native = plant_solution(t, tab_t, tab_u, x0=x0)
@@ -89,10 +95,17 @@ def test_plant_parameters_are_tunable():
     from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
 
     heavy = RobotParameters(mass=35.0, disturbance=(0.0, 1.0, -2.0))
-    starts = {"mass": 35.0, "disturbance_x": 0.0, "disturbance_y": 1.0, "disturbance_theta": -2.0,
-              "tau_r": 1.5, "tau_l": 1.2}
-    res = simulate_with_fmpy(cache.plant_fmu(3), duration=3.0, step=0.01, tolerance=1e-10,
-                             start_values=starts)
+    starts = {
+        "mass": 35.0,
+        "disturbance_x": 0.0,
+        "disturbance_y": 1.0,
+        "disturbance_theta": -2.0,
+        "tau_r": 1.5,
+        "tau_l": 1.2,
+    }
+    res = simulate_with_fmpy(
+        cache.plant_fmu(3), duration=3.0, step=0.01, tolerance=1e-10, start_values=starts
+    )
     t, fmu = _states(res)
     native = plant_solution(t, [0.0, 3.0], [[1.5, 1.2], [1.5, 1.2]], heavy)
     assert relative_difference(fmu, native) <= 1e-6
@@ -105,8 +118,13 @@ def test_plant_me_runs_with_fmpy_euler():
     from dmeda_ctrl.fmu.compare import plant_solution
     from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
 
-    res = simulate_with_fmpy(cache.plant_fmu(3), duration=1.0, step=1e-4, solver="Euler",
-                             start_values={"tau_r": 1.0, "tau_l": 0.9, "v": 0.1})
+    res = simulate_with_fmpy(
+        cache.plant_fmu(3),
+        duration=1.0,
+        step=1e-4,
+        solver="Euler",
+        start_values={"tau_r": 1.0, "tau_l": 0.9, "v": 0.1},
+    )
     t, fmu = _states(res)
     native = plant_solution(t, [0, 1.0], [[1.0, 0.9], [1.0, 0.9]], x0=[0, 0, 0, 0.1, 0])
     err = np.max(np.abs(fmu - native))
@@ -127,8 +145,12 @@ def test_plant_cs_matches_rk4_at_same_step_and_cvodes_to_h4():
     u = np.array([2.0, 1.5, 0, 0, 0, 0, 0])
     x0 = np.array([0, 0, 0.3, 0.5, 0.2])
     p = np.array(RobotParameters().as_vector())
-    res = simulate_with_fmpy(cache.plant_fmu(2), duration=1.0, step=1e-3,
-                             start_values={"tau_r": 2.0, "tau_l": 1.5, "theta": 0.3, "v": 0.5, "omega": 0.2})
+    res = simulate_with_fmpy(
+        cache.plant_fmu(2),
+        duration=1.0,
+        step=1e-3,
+        start_values={"tau_r": 2.0, "tau_l": 1.5, "theta": 0.3, "v": 0.5, "omega": 0.2},
+    )
     t, fmu = _states(res)
     assert np.max(np.abs(fmu - rk4_fixed(step, x0, 0.0, 1e-3, t.size - 1, u, p))) < 1e-9
     exact = plant_solution(t, [0, 1.0], [[2.0, 1.5], [2.0, 1.5]], x0=x0)
@@ -148,11 +170,19 @@ def test_cs_internal_substeps_split_the_communication_step():
     from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
     from dmeda_ctrl.fmu.spec import plant_spec
 
-    res = simulate_with_fmpy(cache.plant_fmu(2), duration=1.0, step=1e-2,
-                             start_values={"tau_r": 1.0, "tau_l": 0.9, "v": 0.5})
+    res = simulate_with_fmpy(
+        cache.plant_fmu(2), duration=1.0, step=1e-2, start_values={"tau_r": 1.0, "tau_l": 0.9, "v": 0.5}
+    )
     t, fmu = _states(res)
-    ref = rk4_fixed(rk4_step_function(plant_spec()), [0, 0, 0, 0.5, 0], 0.0, 1e-3, 1000,
-                    np.array([1.0, 0.9, 0, 0, 0, 0, 0]), np.array(RobotParameters().as_vector()))
+    ref = rk4_fixed(
+        rk4_step_function(plant_spec()),
+        [0, 0, 0, 0.5, 0],
+        0.0,
+        1e-3,
+        1000,
+        np.array([1.0, 0.9, 0, 0, 0, 0, 0]),
+        np.array(RobotParameters().as_vector()),
+    )
     assert np.max(np.abs(fmu - ref[::10])) < 1e-9
 
 
@@ -172,7 +202,9 @@ def test_closed_loop_me_fmu_matches_native_cvodes(reference):
     # calculated outputs agree with the native signals
     keep = np.r_[0, np.flatnonzero(np.diff(res["time"]) > 0) + 1]
     assert np.allclose(res["position_error"][keep], native.position_error, atol=1e-6)
-    assert np.allclose(res["tau_r"][keep], native.torques[:, 0], atol=1e-3 * (1 + np.abs(native.torques).max()))
+    assert np.allclose(
+        res["tau_r"][keep], native.torques[:, 0], atol=1e-3 * (1 + np.abs(native.torques).max())
+    )
     assert np.allclose(res["xt_v"][keep], native.xt[:, 0], atol=1e-5)
 
 
@@ -196,11 +228,20 @@ def test_closed_loop_gains_are_tunable():
     from dmeda_ctrl.models.simulate import simulate
 
     loop = cache.closed_loop("circle")
-    res = simulate_with_fmpy(cache.closed_loop_fmu("circle", 2), duration=3.0, step=1e-3,
-                             start_values={"kv": 40.0, "eso_beta1": 30.0, "eso_beta2": 225.0, "mass": 24.0})
+    res = simulate_with_fmpy(
+        cache.closed_loop_fmu("circle", 2),
+        duration=3.0,
+        step=1e-3,
+        start_values={"kv": 40.0, "eso_beta1": 30.0, "eso_beta2": 225.0, "mass": 24.0},
+    )
     _, fmu = _states(res, loop.state_names)
-    native = simulate(loop, 3.0, 1e-3, method="rk4",
-                      p=loop.parameter_vector(kv=40.0, eso_beta1=30.0, eso_beta2=225.0, mass=24.0))
+    native = simulate(
+        loop,
+        3.0,
+        1e-3,
+        method="rk4",
+        p=loop.parameter_vector(kv=40.0, eso_beta1=30.0, eso_beta2=225.0, mass=24.0),
+    )
     assert np.max(np.abs(fmu - native.states)) < 1e-9
 
 

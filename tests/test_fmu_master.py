@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 import numpy as np
 import pytest
 
 from dmeda_ctrl.errors import FMUInputError, ModelError
-
-import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 
 
 def _native(reference, duration, h, method="rk4"):
@@ -110,8 +109,7 @@ def test_time_varying_disturbance_is_fed_through_fmu_inputs():
     native = simulate(loop, 2.0, 1e-3, method="rk4")
     assert np.max(np.abs(res.states - native.states)) < 1e-8
     with pytest.raises(FMUInputError, match="time-varying disturbance needs"):
-        cosimulate(cache.pythonfmu_plant(), loop, duration=0.1, step=1e-3,
-                   mapping=cache.PYTHONFMU_MAPPING)
+        cosimulate(cache.pythonfmu_plant(), loop, duration=0.1, step=1e-3, mapping=cache.PYTHONFMU_MAPPING)
 
 
 def test_master_input_errors(tmp_path):
@@ -176,8 +174,13 @@ def _container(plant: Path, target: Path) -> Path:
             v.start = "0.0"
         mappings[v] = [(comp, pv[name])]
         md.modelVariables.append(v)
-    cfg = Configuration(parallelDoStep=False, modelDescription=md, components=[comp], connections=[],
-                        variableMappings=mappings)
+    cfg = Configuration(
+        parallelDoStep=False,
+        modelDescription=md,
+        components=[comp],
+        connections=[],
+        variableMappings=mappings,
+    )
     create_container_fmu(cfg, Path(tempfile.mkdtemp(dir=cache.ROOT)), target)
     return target
 

@@ -5,12 +5,11 @@ from __future__ import annotations
 import zipfile
 from pathlib import Path
 
+import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 import pytest
 
 from dmeda_ctrl.errors import FMUInputError
 from dmeda_ctrl.fmu.reader import check_members, inspect_fmu, open_fmu, require_variables
-
-import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 
 
 def _rewrite(src: Path, dst: Path, rename=None, drop=(), extra=()) -> Path:
@@ -81,8 +80,9 @@ def test_corrupt_member_leaves_nothing_extracted(tmp_path):
     assert not list(work.iterdir())
 
 
-@pytest.mark.parametrize("member", ["../evil.txt", "/tmp/evil.txt", "resources/../../evil.txt",
-                                    "C:/evil.txt"])
+@pytest.mark.parametrize(
+    "member", ["../evil.txt", "/tmp/evil.txt", "resources/../../evil.txt", "C:/evil.txt"]
+)
 def test_zip_slip_members_are_refused(tmp_path, member):
     dst = _rewrite(cache.plant_fmu(2), tmp_path / "slip.fmu", extra=[(member, b"x")])
     work = tmp_path / "work"
@@ -121,8 +121,12 @@ def test_missing_model_description(tmp_path):
 
 
 def test_unreadable_model_description(tmp_path):
-    dst = _rewrite(cache.plant_fmu(3), tmp_path / "badmd.fmu", drop=("modelDescription.xml",),
-                   extra=[("modelDescription.xml", b"<fmiModelDescription fmiVersion='2.0'><oops")])
+    dst = _rewrite(
+        cache.plant_fmu(3),
+        tmp_path / "badmd.fmu",
+        drop=("modelDescription.xml",),
+        extra=[("modelDescription.xml", b"<fmiModelDescription fmiVersion='2.0'><oops")],
+    )
     with pytest.raises(FMUInputError, match="badmd.fmu: modelDescription.xml cannot be read"):
         open_fmu(dst)
 

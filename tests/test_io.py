@@ -18,10 +18,9 @@ def test_atomic_directory_rolls_back(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
     (out / "keep.txt").write_text("old")
-    with pytest.raises(RuntimeError, match="boom"):
-        with atomic_directory(out) as tmp:
-            (tmp / "new.txt").write_text("new")
-            raise RuntimeError("boom")
+    with pytest.raises(RuntimeError, match="boom"), atomic_directory(out) as tmp:
+        (tmp / "new.txt").write_text("new")
+        raise RuntimeError("boom")
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
@@ -38,5 +37,6 @@ def test_atomic_directory_replaces(tmp_path):
 
 def test_dumps_json_strict():
     import numpy as np
+
     text = dumps_json({"x": np.float64(1.0), "a": np.arange(3), "inf": float("inf")})
     assert text == '{"x": 1.0, "a": [0, 1, 2], "inf": null}'

@@ -55,12 +55,19 @@ def test_plant_matches_independent_solve_ivp_over_10_s():
     w = ca.vertcat(0.5 * ca.sin(0.4 * t), -0.3, 0.2 * ca.cos(t), 0.1 * ca.sin(2 * t), 0.0)
     ode = plant.f(s, tau, plant.p0, w)
     grid = list(np.linspace(0.5, 10.0, 20))
-    integ = ca.integrator("plant_check", "cvodes", {"x": s, "t": t, "ode": ode}, 0.0, grid,
-                          {"reltol": 1e-12, "abstol": 1e-12, "max_num_steps": 10 ** 6})
+    integ = ca.integrator(
+        "plant_check",
+        "cvodes",
+        {"x": s, "t": t, "ode": ode},
+        0.0,
+        grid,
+        {"reltol": 1e-12, "abstol": 1e-12, "max_num_steps": 10**6},
+    )
     x0 = [0.1, -0.2, 0.3, 0.05, -0.02]
     cas = np.asarray(integ(x0=x0)["xf"]).T
-    ref = solve_ivp(_numpy_plant, (0.0, 10.0), x0, method="DOP853", t_eval=grid, rtol=1e-12,
-                    atol=1e-12, args=(prm,)).y.T
+    ref = solve_ivp(
+        _numpy_plant, (0.0, 10.0), x0, method="DOP853", t_eval=grid, rtol=1e-12, atol=1e-12, args=(prm,)
+    ).y.T
     assert np.ptp(ref[:, 3]) > 0.1 and np.ptp(ref[:, 2]) > 0.1  # non-trivial motion
     np.testing.assert_allclose(cas, ref, rtol=1e-6, atol=1e-6)
 
@@ -109,11 +116,16 @@ def test_closed_loop_jacobian_matches_finite_differences(paper_loop):
     x0 = loop.x0() + rng.normal(scale=0.1, size=loop.n_states)
     x0[3] = 0.4  # keep away from the friction switch (tanh(v/0.01))
     t0, h = 3.7, 1e-6
-    num_x = np.column_stack([(loop.rhs(x0 + h * e, t0) - loop.rhs(x0 - h * e, t0)) / (2 * h)
-                             for e in np.eye(loop.n_states)])
+    num_x = np.column_stack(
+        [(loop.rhs(x0 + h * e, t0) - loop.rhs(x0 - h * e, t0)) / (2 * h) for e in np.eye(loop.n_states)]
+    )
     np.testing.assert_allclose(np.asarray(jac_x(x0, t0, loop.p0)), num_x, rtol=1e-5, atol=1e-4)
-    num_p = np.column_stack([(loop.rhs(x0, t0, loop.p0 + h * e) - loop.rhs(x0, t0, loop.p0 - h * e)) / (2 * h)
-                             for e in np.eye(loop.p0.size)])
+    num_p = np.column_stack(
+        [
+            (loop.rhs(x0, t0, loop.p0 + h * e) - loop.rhs(x0, t0, loop.p0 - h * e)) / (2 * h)
+            for e in np.eye(loop.p0.size)
+        ]
+    )
     np.testing.assert_allclose(np.asarray(jac_p(x0, t0, loop.p0)), num_p, rtol=1e-5, atol=1e-4)
 
 
@@ -138,7 +150,11 @@ def test_pade_delay_frequency_response():
         for w in (0.0, 3.0, 20.0):
             G = C @ np.linalg.solve(1j * w * np.eye(2 * order) - A, B) + D
             s = 1j * w * T
-            exact = (1 - s / 2) / (1 + s / 2) if order == 1 else (1 - s / 2 + s * s / 12) / (1 + s / 2 + s * s / 12)
+            exact = (
+                (1 - s / 2) / (1 + s / 2)
+                if order == 1
+                else (1 - s / 2 + s * s / 12) / (1 + s / 2 + s * s / 12)
+            )
             np.testing.assert_allclose(np.diag(G), [exact, exact], rtol=1e-10, atol=1e-12)
             assert abs(G[0, 1]) < 1e-12
     loop = closed_loop(reference="line", options=ClosedLoopOptions(delay=0.1))
@@ -173,8 +189,9 @@ def test_registry_and_unknown_controller():
 
 
 def test_velocity_controller_model_validates_sizes():
-    xc, y, vc, dvc, z, k = (ca.SX.sym(n, s) for n, s in
-                            (("xc", 1), ("y", 2), ("vc", 2), ("dvc", 2), ("z", 4), ("k", 0)))
+    xc, y, vc, dvc, z, k = (
+        ca.SX.sym(n, s) for n, s in (("xc", 1), ("y", 2), ("vc", 2), ("dvc", 2), ("z", 4), ("k", 0))
+    )
     bad = ca.Function("velocity_controller", [xc, y, vc, dvc, z, k], [y, ca.vertcat(xc, xc)])
     with pytest.raises(ModelError, match="output 'xc_dot' has 2 entries, expected 1"):
         VelocityControllerModel(name="bad", function=bad, state_names=("s",), x0=(0.0,))
@@ -193,8 +210,13 @@ def test_custom_stateful_controller_plugs_in():
         fsum, fdiff = m * acc[0] * r, inertia * acc[1] * r / half
         return ca.vertcat(0.5 * (fsum + fdiff), 0.5 * (fsum - fdiff)), e
 
-    pi = velocity_controller_model("test-pi", build, state_names=("pi_int_v", "pi_int_omega"),
-                                   param_names=("pi_kp", "pi_ki"), p0=(60.0, 900.0))
+    pi = velocity_controller_model(
+        "test-pi",
+        build,
+        state_names=("pi_int_v", "pi_int_omega"),
+        param_names=("pi_kp", "pi_ki"),
+        p0=(60.0, 900.0),
+    )
     loop = closed_loop(cfg, "line", "constant", pi)
     assert loop.state_names[9:] == ("pi_int_v", "pi_int_omega")
     assert loop.parameter_names[-2:] == ("pi_kp", "pi_ki")

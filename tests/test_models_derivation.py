@@ -81,8 +81,9 @@ def test_d0_reduced_dynamics_equal_plant():
         u = rng.normal(size=2) * 3
         p = _random_params(rng)
         w = rng.normal(size=5)
-        assert np.allclose(_dm(model.f(x, u, p, w)).ravel(), _dm(plant.f(x, u, p, w)).ravel(),
-                           atol=1e-10, rtol=0)
+        assert np.allclose(
+            _dm(model.f(x, u, p, w)).ravel(), _dm(plant.f(x, u, p, w)).ravel(), atol=1e-10, rtol=0
+        )
     # named call: w defaults to zero
     out = model.reduced(q=[0, 0, 0.3], V=[0.4, 0.1], tau=[1.0, 0.5], p=plant.p0)["Vdot"]
     ref = plant.rhs([0, 0, 0.3, 0.4, 0.1], [1.0, 0.5])[3:]
@@ -103,7 +104,9 @@ def _grad_qdot(q, qdot, args, h=1e-2):  # T is quadratic in q̇: central differe
     for i in range(3):
         e = np.zeros(3)
         e[i] = h
-        g[i] = (_kinetic_energy_numpy(q, qdot + e, *args) - _kinetic_energy_numpy(q, qdot - e, *args)) / (2 * h)
+        g[i] = (_kinetic_energy_numpy(q, qdot + e, *args) - _kinetic_energy_numpy(q, qdot - e, *args)) / (
+            2 * h
+        )
     return g
 
 
@@ -112,7 +115,9 @@ def _grad_q(q, qdot, args, h=1e-5):
     for i in range(3):
         e = np.zeros(3)
         e[i] = h
-        g[i] = (_kinetic_energy_numpy(q + e, qdot, *args) - _kinetic_energy_numpy(q - e, qdot, *args)) / (2 * h)
+        g[i] = (_kinetic_energy_numpy(q + e, qdot, *args) - _kinetic_energy_numpy(q - e, qdot, *args)) / (
+            2 * h
+        )
     return g
 
 
@@ -129,14 +134,16 @@ def test_numerical_lagrange_check(d, a):
         M, V_m = (_dm(o) for o in model.matrices(q, qd, p)[:2])
         h = 1e-3  # along q(t) = q + qd t + qdd t²/2, fourth-order central difference in t
 
-        def dT_dqdot_at(t):
+        def dT_dqdot_at(t, q=q, qd=qd, qdd=qdd, args=args):
             return _grad_qdot(q + qd * t + 0.5 * qdd * t * t, qd + qdd * t, args)
+
         ddt = (8 * (dT_dqdot_at(h) - dT_dqdot_at(-h)) - (dT_dqdot_at(2 * h) - dT_dqdot_at(-2 * h))) / (12 * h)
         lhs = ddt - _grad_q(q, qd, args)
         assert np.allclose(lhs, M @ qdd + V_m @ qd, atol=1e-6, rtol=0)
         # M by central differences of the gradient
-        M_num = np.column_stack([(_grad_qdot(q, qd + e, args) - _grad_qdot(q, qd - e, args)) / 2e-3
-                                 for e in np.eye(3) * 1e-3])
+        M_num = np.column_stack(
+            [(_grad_qdot(q, qd + e, args) - _grad_qdot(q, qd - e, args)) / 2e-3 for e in np.eye(3) * 1e-3]
+        )
         assert np.allclose(M_num, M, atol=1e-6)
 
 

@@ -34,8 +34,18 @@ def test_zero_profile():
 def test_square_wave_exact_values_and_edges():
     prof = square_wave(amplitude=10.0, period=100.0, channel="accel_v", start=0.0)
     eps = 1e-9
-    cases = {0.0: 10.0, 25.0: 10.0, 50.0 - eps: 10.0, 50.0: -10.0, 99.999: -10.0,
-             100.0: 10.0, 150.0 + eps: -10.0, 275.0: -10.0, 225.0: 10.0, -1.0: 0.0}
+    cases = {
+        0.0: 10.0,
+        25.0: 10.0,
+        50.0 - eps: 10.0,
+        50.0: -10.0,
+        99.999: -10.0,
+        100.0: 10.0,
+        150.0 + eps: -10.0,
+        275.0: -10.0,
+        225.0: 10.0,
+        -1.0: 0.0,
+    }
     for t, val in cases.items():
         w = prof.evaluate(t)
         assert w[AV] == val, t  # exact: no smoothing
@@ -52,8 +62,12 @@ def test_square_wave_exact_values_and_edges():
 
 
 def test_step_sine_acceleration_and_composition():
-    prof = step(3.0, 2.0, "force_x") + sine(0.5, 0.25, "accel_omega", phase=0.1) \
-        + acceleration(-1.5, "accel_v") + square_wave(1.0, 10.0, "accel_v")
+    prof = (
+        step(3.0, 2.0, "force_x")
+        + sine(0.5, 0.25, "accel_omega", phase=0.1)
+        + acceleration(-1.5, "accel_v")
+        + square_wave(1.0, 10.0, "accel_v")
+    )
     assert len(prof.parts) == 4 and "step" in prof.name
     for t in (0.0, 1.9, 2.0, 7.3):
         w = prof.evaluate(t)

@@ -27,7 +27,7 @@ def _fd_jacobian(fun, x0, h=1e-6):
 
 def test_fal_branches_and_linear_case():
     assert fal(0.3, 1.0, 0.01) == 0.3
-    assert fal(0.25, 0.5, 0.01) == pytest.approx(0.5)          # |e|^α outside the zone
+    assert fal(0.25, 0.5, 0.01) == pytest.approx(0.5)  # |e|^α outside the zone
     assert fal(-0.25, 0.5, 0.01) == pytest.approx(-0.5)
     assert fal(0.005, 0.5, 0.01) == pytest.approx(0.005 / 0.1)  # e / δ^(1-α) inside
     e = ca.SX.sym("e")
@@ -59,15 +59,21 @@ def _eso_tracking(gains, d, duration):
     v, z = s[0:2], s[2:6]
     u = ca.vertcat(0.5 * ca.sin(2 * t), -0.3 * ca.cos(t))
     ode = ca.vertcat(d + u, model.f(z, v, u))
-    integ = ca.integrator("eso_test", "cvodes", {"x": s, "t": t, "ode": ode}, 0.0, [duration],
-                          {"reltol": 1e-10, "abstol": 1e-12})
+    integ = ca.integrator(
+        "eso_test",
+        "cvodes",
+        {"x": s, "t": t, "ode": ode},
+        0.0,
+        [duration],
+        {"reltol": 1e-10, "abstol": 1e-12},
+    )
     return np.asarray(integ(x0=[0.2, -0.1, 0, 0, 0, 0])["xf"]).ravel()
 
 
 def test_linear_eso_converges_to_constant_disturbance():
     d = np.array([-0.7, 2.5])
     final = _eso_tracking(ESOGains.from_bandwidth(20.0), d, 3.0)
-    np.testing.assert_allclose(final[4:6], d, atol=1e-8)     # z2 -> x_t
+    np.testing.assert_allclose(final[4:6], d, atol=1e-8)  # z2 -> x_t
     np.testing.assert_allclose(final[2:4], final[0:2], atol=1e-8)  # z1 -> v
     slow = _eso_tracking(ESOGains.paper(), d, 3.0)  # pole -0.69: still far after 3 s
     assert np.max(np.abs(slow[4:6] - d)) > 0.05 * np.max(np.abs(d))
@@ -75,7 +81,7 @@ def test_linear_eso_converges_to_constant_disturbance():
 
 def test_fal_eso_converges_near_disturbance():
     d = np.array([1.5, -1.0])
-    gains = ESOGains(beta1=40.0, beta2=400.0 * 0.01 ** 0.5, alpha=0.5, delta=0.01)
+    gains = ESOGains(beta1=40.0, beta2=400.0 * 0.01**0.5, alpha=0.5, delta=0.01)
     final = _eso_tracking(gains, d, 6.0)
     np.testing.assert_allclose(final[4:6], d, atol=1e-4)
 
@@ -100,8 +106,11 @@ def test_bad_eso_gains_raise():
 
 
 def test_wrap_angle():
-    np.testing.assert_allclose(wrap_angle(np.array([3 * math.pi - 1e-9, -3.5 * math.pi, 0.2])),
-                               [math.pi - 1e-9, 0.5 * math.pi, 0.2], atol=1e-12)
+    np.testing.assert_allclose(
+        wrap_angle(np.array([3 * math.pi - 1e-9, -3.5 * math.pi, 0.2])),
+        [math.pi - 1e-9, 0.5 * math.pi, 0.2],
+        atol=1e-12,
+    )
     kin = kinematic_model()
     e = np.asarray(kin.errors([0, 0, 0.1], [0, 0, 0.1 + 4 * math.pi + 0.3, 0, 0, 0, 0])).ravel()
     assert e[2] == pytest.approx(0.3, abs=1e-12)
@@ -133,8 +142,13 @@ def _unicycle(q, v, w, h):
     x, y, th = q
     if abs(w) < 1e-12:
         return np.array([x + v * h * math.cos(th), y + v * h * math.sin(th), th])
-    return np.array([x + v / w * (math.sin(th + w * h) - math.sin(th)),
-                     y - v / w * (math.cos(th + w * h) - math.cos(th)), th + w * h])
+    return np.array(
+        [
+            x + v / w * (math.sin(th + w * h) - math.sin(th)),
+            y - v / w * (math.cos(th + w * h) - math.cos(th)),
+            th + w * h,
+        ]
+    )
 
 
 def test_kinematic_rate_is_the_time_derivative_along_the_motion():
@@ -147,7 +161,9 @@ def test_kinematic_rate_is_the_time_derivative_along_the_motion():
         q0 = r0[:3] + rng.normal(scale=0.2, size=3)
         v, w = rng.uniform(0.2, 0.8), rng.uniform(-0.5, 0.5)
         h = 1e-5
-        num = (kin.command(_unicycle(q0, v, w, h), ref.evaluate(t0 + h))
-               - kin.command(_unicycle(q0, v, w, -h), ref.evaluate(t0 - h))) / (2 * h)
+        num = (
+            kin.command(_unicycle(q0, v, w, h), ref.evaluate(t0 + h))
+            - kin.command(_unicycle(q0, v, w, -h), ref.evaluate(t0 - h))
+        ) / (2 * h)
         exact = np.asarray(kin.rate(q0, [v, w], r0)).ravel()
         np.testing.assert_allclose(exact, num, rtol=1e-6, atol=1e-7)

@@ -53,7 +53,7 @@ def test_constant_offset_metrics():
     assert m.steady_position_error_max == pytest.approx(0.3)
     assert m.heading_error_max == 0.0 and m.velocity_error_rms == 0.0
     assert m.overshoot_percent == 0.0  # never crosses zero
-    assert m.itae_position == pytest.approx(0.3 * 10.0 ** 2 / 2, rel=1e-9)  # ∫ t·0.3 dt
+    assert m.itae_position == pytest.approx(0.3 * 10.0**2 / 2, rel=1e-9)  # ∫ t·0.3 dt
     assert m.disturbance_estimate_error_max is None and m.command_velocity_error_rms is None
 
 
@@ -97,8 +97,9 @@ def test_disturbance_estimation_windows():
     assert m.disturbance_estimate_error_rms == pytest.approx(0.2)
     wide = tracking_metrics(t, st, rf, z2=z2, xt=xt, edges=edges, edge_window=0.5)
     assert wide.disturbance_estimate_error_max == pytest.approx(5.0)
-    two = tracking_metrics(t, st, rf, z2=np.column_stack([z2, 0 * t + 1]),
-                           xt=np.column_stack([xt, 0 * t]), edges=edges)
+    two = tracking_metrics(
+        t, st, rf, z2=np.column_stack([z2, 0 * t + 1]), xt=np.column_stack([xt, 0 * t]), edges=edges
+    )
     assert two.disturbance_estimate_error_omega_max == pytest.approx(1.0)
     keep = estimation_mask([0.0, 1.0, 2.0, 3.0, 4.0], edges=[3.0], edge_window=1.0)
     assert keep.tolist() == [False, False, True, False, True]
@@ -119,17 +120,25 @@ def test_to_dict_and_json_with_nonfinite():
     st[3, 0] = np.nan
     d = tracking_metrics(t, st, rf).to_dict()
     assert math.isnan(d["steady_position_error_max"])
-    assert set(["position_error_max", "position_error_rms", "steady_position_error_max",
-                "disturbance_estimate_error_max", "overshoot_percent"]) <= set(d)
+    assert {
+        "position_error_max",
+        "position_error_rms",
+        "steady_position_error_max",
+        "disturbance_estimate_error_max",
+        "overshoot_percent",
+    } <= set(d)
     assert json.loads(dumps_json(d))["steady_position_error_max"] is None
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(states=np.zeros((5, 5))), r"states must have shape \(11, >= 5\)"),
-    (dict(z2=np.zeros(11)), "give both z2 and xt"),
-    (dict(settle_time=-1.0), "settle_time"),
-    (dict(t=np.linspace(1, 0, 11)), "non-decreasing"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(states=np.zeros((5, 5))), r"states must have shape \(11, >= 5\)"),
+        (dict(z2=np.zeros(11)), "give both z2 and xt"),
+        (dict(settle_time=-1.0), "settle_time"),
+        (dict(t=np.linspace(1, 0, 11)), "non-decreasing"),
+    ],
+)
 def test_bad_inputs(kwargs, match):
     t, st, rf = _line_run(n=11, duration=1.0)
     args = dict(t=t, states=st, refs=rf)
@@ -140,6 +149,7 @@ def test_bad_inputs(kwargs, match):
 
 # --- models/plots.py (figures are built from the same arrays as the metrics) ---------
 
+
 def test_plots_headless_and_atomic(tmp_path):
     import matplotlib.pyplot as plt  # only to check that no pyplot figure is created
 
@@ -149,8 +159,15 @@ def test_plots_headless_and_atomic(tmp_path):
     t, st, rf = _line_run(n=201, duration=20.0, offset=lambda t: 0.5 * np.exp(-t))
     xt = np.where((t % 10.0) < 5.0, 1.0, -1.0)
     z2 = xt + 0.1
-    fig = tracking_figure(t, st, rf, commands=st[:, 3:5], z2=np.column_stack([z2, z2]),
-                          xt=np.column_stack([xt, xt]), title="run")
+    fig = tracking_figure(
+        t,
+        st,
+        rf,
+        commands=st[:, 3:5],
+        z2=np.column_stack([z2, z2]),
+        xt=np.column_stack([xt, xt]),
+        title="run",
+    )
     assert len(fig.axes) == 6
     path = save_figure(fig, tmp_path / "sub" / "run.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -88,19 +88,23 @@ def test_table_reference_interpolates_and_holds():
 
 def test_table_reference_finite_differences_of_dv():
     t = np.linspace(0.0, 1.0, 11)
-    v = t ** 2
+    v = t**2
     ref = table_reference(t, t, 0 * t, 0 * t, v, 0 * t)
     assert ref.table.dv[5] == pytest.approx(2 * t[5], abs=1e-12)  # exact for quadratics
 
 
-@pytest.mark.parametrize("bad, match", [
-    (dict(t=[0.0, 1.0, 1.0, 2.0]), r"strictly increasing.*index 2"),
-    (dict(x=[0.0, float("nan"), 1.0, 2.0]), r"'x'\[1\].*finite"),
-    (dict(v=[0.0, 1.0]), r"'v' has 2 samples"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (dict(t=[0.0, 1.0, 1.0, 2.0]), r"strictly increasing.*index 2"),
+        (dict(x=[0.0, float("nan"), 1.0, 2.0]), r"'x'\[1\].*finite"),
+        (dict(v=[0.0, 1.0]), r"'v' has 2 samples"),
+    ],
+)
 def test_table_reference_validation(bad, match):
-    base = dict(t=[0.0, 1.0, 2.0, 3.0], x=[0.0] * 4, y=[0.0] * 4, theta=[0.0] * 4,
-                v=[0.0] * 4, omega=[0.0] * 4)
+    base = dict(
+        t=[0.0, 1.0, 2.0, 3.0], x=[0.0] * 4, y=[0.0] * 4, theta=[0.0] * 4, v=[0.0] * 4, omega=[0.0] * 4
+    )
     base.update(bad)
     with pytest.raises(ReferenceFileError, match=match):
         table_reference(**base)
@@ -113,9 +117,17 @@ def test_too_few_samples():
 
 def _table(n=5):
     t = np.linspace(0.0, 2.0, n)
-    return {"format": "dmeda-reference", "version": 1, "t": t.tolist(),
-            "x": (0.5 * t).tolist(), "y": [0.0] * n, "theta": [0.0] * n, "v": [0.5] * n,
-            "omega": [0.0] * n, "meta": {"source": "test", "note": "x"}}
+    return {
+        "format": "dmeda-reference",
+        "version": 1,
+        "t": t.tolist(),
+        "x": (0.5 * t).tolist(),
+        "y": [0.0] * n,
+        "theta": [0.0] * n,
+        "v": [0.5] * n,
+        "omega": [0.0] * n,
+        "meta": {"source": "test", "note": "x"},
+    }
 
 
 def test_json_round_trip(tmp_path):
@@ -143,13 +155,16 @@ def test_analytic_to_table_needs_times(tmp_path):
         save_reference(line_reference(), tmp_path / "l.json")
 
 
-@pytest.mark.parametrize("change, match", [
-    ({"omgea": [0.0] * 5}, r"unknown field 'omgea'; did you mean 'omega'"),
-    ({"t": [0.0, 1.0, 0.5, 1.5, 2.0]}, r"index 2"),
-    ({"y": [0.0, None, 0.0, 0.0, 0.0]}, r"'y'\[1\]"),
-    ({"format": "other"}, r"'format' must be"),
-    ({"version": 2}, r"unsupported version"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"omgea": [0.0] * 5}, r"unknown field 'omgea'; did you mean 'omega'"),
+        ({"t": [0.0, 1.0, 0.5, 1.5, 2.0]}, r"index 2"),
+        ({"y": [0.0, None, 0.0, 0.0, 0.0]}, r"'y'\[1\]"),
+        ({"format": "other"}, r"'format' must be"),
+        ({"version": 2}, r"unsupported version"),
+    ],
+)
 def test_bad_files(tmp_path, change, match):
     table = _table()
     table.update(change)
@@ -174,7 +189,7 @@ def test_missing_field_and_malformed_json(tmp_path):
     with pytest.raises(ReferenceFileError, match="missing field.*'omega'"):
         load_reference(path)
     broken = tmp_path / "broken.json"
-    broken.write_text("{\"t\": [0, 1")
+    broken.write_text('{"t": [0, 1')
     with pytest.raises(ReferenceFileError, match="broken.json.*not valid JSON"):
         load_reference(broken)
     with pytest.raises(ReferenceFileError, match="does not exist"):
@@ -194,7 +209,7 @@ def test_reference_from_spec(tmp_path):
 def test_table_reference_embeds_in_sx_mapaccum_and_codegen(tmp_path, monkeypatch):
     """The interpolant-based reference works inside SX, mapaccum and generated C."""
     t = np.linspace(0.0, 4.0, 9)
-    ref = table_reference(t, t, t ** 2, 0 * t, 1 + 0 * t, 0 * t)
+    ref = table_reference(t, t, t**2, 0 * t, 1 + 0 * t, 0 * t)
     x = ca.SX.sym("x")
     ts = ca.SX.sym("t")
     step = ca.Function("step", [x, ts], [x + ref.function(ts)[1]])  # SX graph with call node
@@ -206,8 +221,11 @@ def test_table_reference_embeds_in_sx_mapaccum_and_codegen(tmp_path, monkeypatch
     cwd = tmp_path
     acc.generate("ref_acc.c")
     so = cwd / "ref_acc.so"
-    proc = subprocess.run(["gcc", "-fPIC", "-shared", "-O1", str(cwd / "ref_acc.c"), "-o", str(so)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        ["gcc", "-fPIC", "-shared", "-O1", str(cwd / "ref_acc.c"), "-o", str(so)],
+        capture_output=True,
+        text=True,
+    )
     if proc.returncode != 0:
         pytest.fail(f"generated C does not compile: {proc.stderr[:500]}")
     compiled = ca.external("acc", str(so))
@@ -225,6 +243,7 @@ def test_pw_lin_method_matches_interpolant_without_call_nodes():
 
     def calls(fun):
         return sum(fun.instruction_id(k) == ca.OP_CALL for k in range(fun.n_instructions()))
+
     assert calls(a.function) >= 1 and calls(b.function) == 0
     with pytest.raises(ReferenceFileError, match="did you mean 'pw_lin'"):
         table_reference(t, *cols, method="pwlin")

@@ -10,7 +10,7 @@ import warnings
 import numpy as np
 import pytest
 
-from dmeda_ctrl.config import Config, DynamicGains, ESOGains, RECOMMENDED_ESO_BANDWIDTH
+from dmeda_ctrl.config import RECOMMENDED_ESO_BANDWIDTH, Config, DynamicGains, ESOGains
 from dmeda_ctrl.errors import ConfigError, ModelError, SimulationError
 from dmeda_ctrl.models import compiled as compiled_mod
 from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
@@ -26,8 +26,8 @@ def test_paper_gains_track_under_paper_disturbance(reference, bound):
     res = simulate(loop, 20.0, dt=1e-3, initial_offset=0.3)
     m = res.metrics
     assert m.position_error_max == pytest.approx(0.3, abs=1e-9)  # starts 0.3 m off
-    assert m.steady_position_error_max <= bound                  # paper's own figures
-    assert m.position_error_final < 0.01                          # converged
+    assert m.steady_position_error_max <= bound  # paper's own figures
+    assert m.position_error_final < 0.01  # converged
     assert res.meta["compiled"] is True
 
 
@@ -43,9 +43,11 @@ def test_square_wave_estimation_paper_vs_tuned(record_property, capsys):
     record_property("square_paper_max", paper.disturbance_estimate_error_max)
     record_property("square_tuned_max", tuned.disturbance_estimate_error_max)
     with capsys.disabled():
-        print(f"\nsquare-wave |z2 - x_t| max outside edge windows: paper {paper.disturbance_estimate_error_max:.4g}"
-              f" (rms {paper.disturbance_estimate_error_rms:.4g}), tuned ω_o={RECOMMENDED_ESO_BANDWIDTH:g}: "
-              f"{tuned.disturbance_estimate_error_max:.4g} (rms {tuned.disturbance_estimate_error_rms:.4g}) m/s²")
+        print(
+            f"\nsquare-wave |z2 - x_t| max outside edge windows: paper {paper.disturbance_estimate_error_max:.4g}"
+            f" (rms {paper.disturbance_estimate_error_rms:.4g}), tuned ω_o={RECOMMENDED_ESO_BANDWIDTH:g}: "
+            f"{tuned.disturbance_estimate_error_max:.4g} (rms {tuned.disturbance_estimate_error_rms:.4g}) m/s²"
+        )
     assert tuned.disturbance_estimate_error_max <= 0.5
     # the paper's slow pole (−0.69) leaves e^{-1.38}·20 ≈ 5 m/s² two seconds after an edge
     assert 2.0 < paper.disturbance_estimate_error_max < 10.0
@@ -116,7 +118,9 @@ def test_command_delay_keeps_paper_gains_stable():
     assert pade.metrics.position_error_final < 0.01
     assert abs(pade.metrics.overshoot_percent - res.metrics.overshoot_percent) < 5.0
     cv = simulate(loop, 5.0, dt=1e-2, method="cvodes", initial_offset=0.5)
-    np.testing.assert_allclose(cv.states[:, :9], pade.states[:5001:10, :9], rtol=0, atol=1e-3)  # friction switch, see above
+    np.testing.assert_allclose(
+        cv.states[:, :9], pade.states[:5001:10, :9], rtol=0, atol=1e-3
+    )  # friction switch, see above
     no_delay = simulate(closed_loop(PAPER, "line", "constant"), 20.0, dt=1e-3, initial_offset=0.5)
     assert res.metrics.overshoot_percent > no_delay.metrics.overshoot_percent
 
@@ -134,23 +138,30 @@ def test_torque_limit_and_eso_switch():
     assert np.max(np.abs(res.torques)) <= 1.0 + 1e-12
     assert np.isclose(np.max(np.abs(res.torques)), 1.0)
     on = simulate(closed_loop(PAPER, "line", "constant"), 10.0, dt=1e-3, initial_offset=0.3)
-    off = simulate(closed_loop(PAPER, "line", "constant", options=ClosedLoopOptions(use_eso=False)),
-                   10.0, dt=1e-3, initial_offset=0.3)
+    off = simulate(
+        closed_loop(PAPER, "line", "constant", options=ClosedLoopOptions(use_eso=False)),
+        10.0,
+        dt=1e-3,
+        initial_offset=0.3,
+    )
     assert off.metrics.steady_position_error_max > 3 * on.metrics.steady_position_error_max
     # the observer still runs passively when its compensation is off
     assert off.metrics.disturbance_estimate_error_max < 1.0
 
 
-@pytest.mark.parametrize("kwargs, error, match", [
-    ({"duration": -1.0}, ConfigError, "duration must be > 0"),
-    ({"duration": float("nan")}, ConfigError, "duration must be finite"),
-    ({"duration": 1.0, "dt": 0.0}, ConfigError, "dt must be > 0"),
-    ({"duration": 1.0, "dt": 2.0}, ModelError, "must not exceed the duration"),
-    ({"duration": 1.0, "method": "euler"}, ModelError, "method must be one of rk4, cvodes"),
-    ({"duration": 1.0, "x0": np.zeros(3)}, ModelError, "x0 must be 9 finite numbers"),
-    ({"duration": 1.0, "p": np.full(18, np.nan)}, ModelError, "p must be 18 finite numbers"),
-    ({"duration": 1.0, "delay_method": "smith"}, ModelError, "delay_method"),
-])
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        ({"duration": -1.0}, ConfigError, "duration must be > 0"),
+        ({"duration": float("nan")}, ConfigError, "duration must be finite"),
+        ({"duration": 1.0, "dt": 0.0}, ConfigError, "dt must be > 0"),
+        ({"duration": 1.0, "dt": 2.0}, ModelError, "must not exceed the duration"),
+        ({"duration": 1.0, "method": "euler"}, ModelError, "method must be one of rk4, cvodes"),
+        ({"duration": 1.0, "x0": np.zeros(3)}, ModelError, "x0 must be 9 finite numbers"),
+        ({"duration": 1.0, "p": np.full(18, np.nan)}, ModelError, "p must be 18 finite numbers"),
+        ({"duration": 1.0, "delay_method": "smith"}, ModelError, "delay_method"),
+    ],
+)
 def test_bad_simulation_input(kwargs, error, match):
     loop = closed_loop(reference="line")
     with pytest.raises(error, match=match):
@@ -186,8 +197,13 @@ def test_result_outputs_csv_plot_dict(tmp_path):
     assert res.refs.shape == (3001, 7) and res.z2.shape == res.xt.shape == (3001, 2)
     np.testing.assert_allclose(res.position_error, np.hypot(res.errors[:, 0], res.errors[:, 1]), atol=1e-12)
     d = res.to_dict()
-    for key in ("position_error_max", "position_error_rms", "steady_position_error_max",
-                "disturbance_estimate_error_max", "overshoot_percent"):
+    for key in (
+        "position_error_max",
+        "position_error_rms",
+        "steady_position_error_max",
+        "disturbance_estimate_error_max",
+        "overshoot_percent",
+    ):
         assert key in d
     json.dumps(d["meta"])
     csv = res.save_csv(tmp_path / "run.csv", every=10)
@@ -222,8 +238,14 @@ def test_demo_track_stage_tracks_the_planned_reference(tmp_path):
     from dmeda_ctrl.models.reference import circle_reference, save_reference
 
     save_reference(circle_reference(), tmp_path / "reference.json", times=np.linspace(0.0, 4.0, 41))
-    ctx = DemoContext(out=tmp_path, config=Config(), seed=1, rng=np.random.default_rng(1), quick=True,
-                      results={"plan": {"reference": "reference.json"}})
+    ctx = DemoContext(
+        out=tmp_path,
+        config=Config(),
+        seed=1,
+        rng=np.random.default_rng(1),
+        quick=True,
+        results={"plan": {"reference": "reference.json"}},
+    )
     summary = track_stage(ctx)
     assert summary["files"] == ["tracking.png", "tracking.csv", "tracking.json"]
     assert all((tmp_path / f).is_file() for f in summary["files"])

@@ -8,8 +8,9 @@ import pytest
 
 
 def test_json_shape_and_budget(cli):
-    proc = cli("optimize", "schwefel12", "--dim", "5", "--iterations", "20", "--ants", "10", "--json",
-               "--seed", "2")
+    proc = cli(
+        "optimize", "schwefel12", "--dim", "5", "--iterations", "20", "--ants", "10", "--json", "--seed", "2"
+    )
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert {"best", "evaluations", "history", "x_best", "algorithm", "time_s"} <= set(out)
@@ -22,8 +23,9 @@ def test_json_shape_and_budget(cli):
 
 @pytest.mark.parametrize("algo", ["acor", "iaco", "pso", "ga", "pso-ga", "scipy-de", "cma-es"])
 def test_every_algorithm_same_budget(cli, algo):
-    proc = cli("optimize", "quartic", "--dim", "3", "--iterations", "7", "--ants", "6", "--algorithm", algo,
-               "--json")
+    proc = cli(
+        "optimize", "quartic", "--dim", "3", "--iterations", "7", "--ants", "6", "--algorithm", algo, "--json"
+    )
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert out["evaluations"] == 42
@@ -35,14 +37,17 @@ def test_text_output(cli):
     assert proc.returncode == 0 and "best" in proc.stdout and "20 evaluations" in proc.stdout
 
 
-@pytest.mark.parametrize("args, message", [
-    (["schwefel", "--dim", "3"], "did you mean 'schwefel12'"),
-    (["sphere", "--dim", "0"], "--dim must be >= 1"),
-    (["sphere", "--iterations", "0"], "--iterations must be >= 1"),
-    (["sphere", "--ants", "-2"], "--ants must be >= 1"),
-    (["sphere", "--algorithm", "cmaes2"], "unknown optimizer"),
-    (["sphere", "--dim", "x"], "invalid int value"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["schwefel", "--dim", "3"], "did you mean 'schwefel12'"),
+        (["sphere", "--dim", "0"], "--dim must be >= 1"),
+        (["sphere", "--iterations", "0"], "--iterations must be >= 1"),
+        (["sphere", "--ants", "-2"], "--ants must be >= 1"),
+        (["sphere", "--algorithm", "cmaes2"], "unknown optimizer"),
+        (["sphere", "--dim", "x"], "invalid int value"),
+    ],
+)
 def test_bad_input_exit_2_one_line(cli, args, message):
     proc = cli("optimize", *args)
     assert proc.returncode == 2

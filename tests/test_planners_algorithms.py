@@ -15,9 +15,13 @@ from dmeda_ctrl.planners.base import PLANNERS, PlanningProblem, PlanResult, Term
 from dmeda_ctrl.planners.grid import grid_map
 
 ALL = sorted(PLANNERS)
-FAST = {"mmas": dict(termination=Termination(15, 5)), "iaco": dict(termination=Termination(15, 5)),
-        "de-mmaco": dict(termination=Termination(5, 2)), "pso-rrt": dict(termination=Termination(3, 2)),
-        "astar": {}}
+FAST = {
+    "mmas": dict(termination=Termination(15, 5)),
+    "iaco": dict(termination=Termination(15, 5)),
+    "de-mmaco": dict(termination=Termination(5, 2)),
+    "pso-rrt": dict(termination=Termination(3, 2)),
+    "astar": {},
+}
 PROPERTY = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
@@ -56,7 +60,7 @@ def check_result(problem: PlanningProblem, res: PlanResult) -> None:
         assert max(abs(v) for v in d) == 1, "steps must go to a neighbour"
         assert grid.is_free(b), "path enters an obstacle"
         nz = [i for i, v in enumerate(d) if v]
-        for i in nz:                                   # orthogonal side cells must be free
+        for i in nz:  # orthogonal side cells must be free
             side = list(a)
             side[i] += d[i]
             assert grid.is_free(side), "path cuts a corner"
@@ -98,7 +102,7 @@ def test_ant_heuristics_give_valid_paths(name, heuristic, problem):
 @pytest.mark.parametrize("name", ALL)
 def test_unreachable_goal_gives_found_false(name):
     blocked = np.zeros((9, 9), dtype=bool)
-    blocked[:, 4] = True                           # a wall splits the map
+    blocked[:, 4] = True  # a wall splits the map
     problem = PlanningProblem(grid_map(blocked), (0, 0), (8, 8))
     res = fast(name).solve(problem, seed=0)
     assert res.found is False and res.path == [] and res.to_dict()["length"] is None

@@ -8,14 +8,13 @@ import math
 
 import numpy as np
 import pytest
+from conftest import FIXTURES
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from dmeda_ctrl.planners.astar import astar_search, cost_to_go
 from dmeda_ctrl.planners.grid import grid_map
 from dmeda_ctrl.planners.mapio import load_map, read_scenario
-
-from conftest import FIXTURES
 
 
 def independent_adjacency(blocked: np.ndarray) -> csr_matrix:
@@ -34,7 +33,7 @@ def independent_adjacency(blocked: np.ndarray) -> csr_matrix:
                 continue
             nz = [i for i in range(nd) if d[i]]
             ok = True
-            for r in range(1, len(nz)):       # every orthogonal cell the step passes
+            for r in range(1, len(nz)):  # every orthogonal cell the step passes
                 for comb in itertools.combinations(nz, r):
                     side = tuple(idx[i] + (d[i] if i in comb else 0) for i in range(nd))
                     ok &= not blocked[side]
@@ -46,8 +45,10 @@ def independent_adjacency(blocked: np.ndarray) -> csr_matrix:
     return csr_matrix((vals, (rows, cols)), shape=(n, n))
 
 
-@pytest.mark.parametrize("shape,density,seed", [((12, 15), 0.3, 0), ((20, 20), 0.25, 1), ((30, 8), 0.35, 2),
-                                                ((4, 7, 6), 0.2, 3), ((5, 5, 5), 0.3, 4)])
+@pytest.mark.parametrize(
+    "shape,density,seed",
+    [((12, 15), 0.3, 0), ((20, 20), 0.25, 1), ((30, 8), 0.35, 2), ((4, 7, 6), 0.2, 3), ((5, 5, 5), 0.3, 4)],
+)
 def test_astar_equals_scipy_dijkstra(shape, density, seed):
     rng = np.random.default_rng(seed)
     blocked = rng.random(shape) < density
@@ -57,8 +58,12 @@ def test_astar_equals_scipy_dijkstra(shape, density, seed):
     sources = rng.choice(free, size=4, replace=False)
     dist = dijkstra(adj, indices=sources)
     field_check = cost_to_go(grid, int(sources[0]))
-    np.testing.assert_allclose(np.where(np.isinf(field_check), -1, field_check),
-                               np.where(np.isinf(dist[0]), -1, dist[0]), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        np.where(np.isinf(field_check), -1, field_check),
+        np.where(np.isinf(dist[0]), -1, dist[0]),
+        rtol=0,
+        atol=1e-9,
+    )
     for k, s in enumerate(sources):
         for g in rng.choice(free, size=6):
             res = astar_search(grid, int(s), int(g))
@@ -82,14 +87,21 @@ def test_astar_matches_fixture_scenario():
     _check_scenarios(grid, read_scenario(FIXTURES / "maps" / "lak105d.map.scen"))
 
 
-@pytest.mark.parametrize("name", ["single-agent/dao/arena.map", "single-agent/dao/den009d.map",
-                                  "website-sample/random512-20-0.map", "website-sample/maze512-2-5.map",
-                                  "gppc2021/rmtst01.map"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "single-agent/dao/arena.map",
+        "single-agent/dao/den009d.map",
+        "website-sample/random512-20-0.map",
+        "website-sample/maze512-2-5.map",
+        "gppc2021/rmtst01.map",
+    ],
+)
 def test_astar_matches_movingai_optimal_lengths(movingai_dir, name):
     grid = load_map(movingai_dir / name)
     problems = read_scenario(movingai_dir / f"{name}.scen")
     step = max(1, len(problems) // 40)
     sample = problems[::step]
-    if name.startswith("gppc2021"):          # keep the unreachable (length 0) lines in the sample
+    if name.startswith("gppc2021"):  # keep the unreachable (length 0) lines in the sample
         sample += [p for p in problems if p.unreachable]
     _check_scenarios(grid, sample)

@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import FIXTURES
 
 LAK = FIXTURES / "maps" / "lak105d.map"
@@ -14,15 +13,30 @@ LAK = FIXTURES / "maps" / "lak105d.map"
 
 def test_plan_single_query_json_and_outputs(cli, tmp_path):
     ref, fig = tmp_path / "ref.json", tmp_path / "fig.png"
-    proc = cli("plan", str(LAK), "--start", "1,1", "--goal", "20,20", "--seed", "3", "--json",
-               "--trajectory", str(ref), "--plot", str(fig), check=True)
+    proc = cli(
+        "plan",
+        str(LAK),
+        "--start",
+        "1,1",
+        "--goal",
+        "20,20",
+        "--seed",
+        "3",
+        "--json",
+        "--trajectory",
+        str(ref),
+        "--plot",
+        str(fig),
+        check=True,
+    )
     out = json.loads(proc.stdout)
     for key in ("found", "length", "smoothed_length", "path", "time_ms", "algorithm", "heuristic"):
         assert key in out
     assert out["found"] and out["algorithm"] == "de-mmaco" and out["heuristic"] == "field"
     assert out["path"][0] == [1, 1] and out["path"][-1] == [20, 20]
-    astar = json.loads(cli("plan", str(LAK), "--start", "1,1", "--goal", "20,20", "-a", "astar", "--json",
-                           check=True).stdout)
+    astar = json.loads(
+        cli("plan", str(LAK), "--start", "1,1", "--goal", "20,20", "-a", "astar", "--json", check=True).stdout
+    )
     assert out["length"] >= astar["length"] - 1e-9
     data = json.loads(ref.read_text())
     assert data["format"] == "dmeda-reference" and len(data["t"]) > 2
@@ -30,10 +44,18 @@ def test_plan_single_query_json_and_outputs(cli, tmp_path):
 
 
 def test_plan_scenario_file(cli):
-    proc = cli("plan", str(LAK), "--scen", str(LAK) + ".scen", "--limit", "12", "-a", "mmas", "--json",
-               check=True)
+    proc = cli(
+        "plan", str(LAK), "--scen", str(LAK) + ".scen", "--limit", "12", "-a", "mmas", "--json", check=True
+    )
     out = json.loads(proc.stdout)
-    for key in ("problems", "solved", "success_rate", "mean_length_ratio", "max_length_ratio", "median_time_ms"):
+    for key in (
+        "problems",
+        "solved",
+        "success_rate",
+        "mean_length_ratio",
+        "max_length_ratio",
+        "median_time_ms",
+    ):
         assert key in out
     assert out["problems"] == 12 and out["success_rate"] == 1.0
     assert 1.0 - 1e-5 <= out["mean_length_ratio"] <= out["max_length_ratio"]
@@ -55,13 +77,16 @@ def test_plan_3d_npy_map(cli, tmp_path):
     assert out["length"] >= optimum.length - 1e-9
 
 
-@pytest.mark.parametrize("args,message", [
-    (["--start", "40,1", "--goal", "2,2"], "start (40,1) is outside the 31x25 map"),
-    (["--start", "1,1", "--goal", "5,0"], "goal (5,0) is inside an obstacle"),
-    (["--start", "1,1"], "--start and --goal are required"),
-    (["--start", "1,1", "--goal", "2,2", "-a", "astar", "--heuristic", "local"], "--heuristic applies"),
-    (["--start", "1,1", "--goal", "2,2", "-o", "n_ant=3"], "did you mean 'n_ants'"),
-])
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["--start", "40,1", "--goal", "2,2"], "start (40,1) is outside the 31x25 map"),
+        (["--start", "1,1", "--goal", "5,0"], "goal (5,0) is inside an obstacle"),
+        (["--start", "1,1"], "--start and --goal are required"),
+        (["--start", "1,1", "--goal", "2,2", "-a", "astar", "--heuristic", "local"], "--heuristic applies"),
+        (["--start", "1,1", "--goal", "2,2", "-o", "n_ant=3"], "did you mean 'n_ants'"),
+    ],
+)
 def test_plan_bad_input_exit_2(cli, args, message):
     proc = cli("plan", str(LAK), *args)
     assert proc.returncode == 2
@@ -92,6 +117,16 @@ def test_plan_unreachable_goal_reports_found_false(cli, tmp_path):
 
 def test_plan_movingai_dao_sample_with_demmaco(cli, movingai_dir):
     dao = movingai_dir / "single-agent" / "dao"
-    out = json.loads(cli("plan", str(dao / "den009d.map"), "--scen", str(dao / "den009d.map.scen"),
-                         "--limit", "40", "--json", check=True).stdout)
+    out = json.loads(
+        cli(
+            "plan",
+            str(dao / "den009d.map"),
+            "--scen",
+            str(dao / "den009d.map.scen"),
+            "--limit",
+            "40",
+            "--json",
+            check=True,
+        ).stdout
+    )
     assert out["success_rate"] == 1.0 and out["mean_length_ratio"] <= 1.02

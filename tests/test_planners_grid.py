@@ -6,14 +6,17 @@ import math
 
 import numpy as np
 import pytest
+from conftest import FIXTURES
 
 from dmeda_ctrl.errors import MapError
 from dmeda_ctrl.planners.grid import GridMap, grid_map, octile_distance
 from dmeda_ctrl.planners.mapio import (
-    load_map, parse_movingai_map, parse_text_grid, read_scenario, save_map,
+    load_map,
+    parse_movingai_map,
+    parse_text_grid,
+    read_scenario,
+    save_map,
 )
-
-from conftest import FIXTURES
 
 
 def test_coordinates_and_indices_2d_and_3d():
@@ -78,9 +81,9 @@ def test_inflation_grows_obstacles_by_radius():
     a = np.zeros((7, 7), dtype=bool)
     a[3, 3] = True
     g = grid_map(a).inflate(1.0)
-    assert g.blocked.sum() == 5                     # the centre and its 4 orthogonal neighbours
+    assert g.blocked.sum() == 5  # the centre and its 4 orthogonal neighbours
     g = grid_map(a).inflate(1.5)
-    assert g.blocked.sum() == 9                     # diagonal centres are at √2 <= 1.5
+    assert g.blocked.sum() == 9  # diagonal centres are at √2 <= 1.5
     assert grid_map(a, inflate=0.25, cell_size=0.5).blocked.sum() == 1
 
 

@@ -21,11 +21,9 @@ def test_remove_loops():
 
 
 def test_line_of_sight_follows_move_model():
-    g = grid_map(np.array([[0, 0, 0, 0],
-                           [0, 1, 0, 0],
-                           [0, 0, 0, 0]]))
+    g = grid_map(np.array([[0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 0, 0]]))
     assert line_of_sight(g, (0, 0), (3, 0))
-    assert not line_of_sight(g, (0, 0), (2, 2))      # passes the blocked cell (1,1)
+    assert not line_of_sight(g, (0, 0), (2, 2))  # passes the blocked cell (1,1)
     # the diagonal (0,0)->(1,1) is blocked; (2,0)->(3,1) is legal
     assert not line_of_sight(g, (0, 0), (1, 1))
     assert line_of_sight(g, (2, 0), (3, 1))
@@ -49,7 +47,8 @@ def test_shortcut_and_rasterize_never_lengthen_2d_paths():
         # each shortcut segment's grid length is the octile distance of its ends
         wc = g.cells(way)
         assert g.path_length(g.cells(cells)) == pytest.approx(
-            sum(octile_distance(a, b) for a, b in zip(wc[:-1], wc[1:])))
+            sum(octile_distance(a, b) for a, b in zip(wc[:-1], wc[1:]))
+        )
 
 
 def test_trajectory_respects_limits_and_format(tmp_path):
@@ -61,8 +60,9 @@ def test_trajectory_respects_limits_and_format(tmp_path):
     g = grid_map(blocked)
     res = planner("de-mmaco").solve(PlanningProblem(g, (0, 0), (14, 14)), seed=0)
     assert res.found
-    traj = trajectory_from_path(res.path, cell_size=0.5, v_max=0.4, a_max=0.3, omega_max=0.8, grid=g,
-                                waypoints=res.smoothed_path)
+    traj = trajectory_from_path(
+        res.path, cell_size=0.5, v_max=0.4, a_max=0.3, omega_max=0.8, grid=g, waypoints=res.smoothed_path
+    )
     assert traj.collision_free
     assert traj.v.max() <= 0.4 + 1e-9 and traj.v[0] == 0.0 and traj.v[-1] == pytest.approx(0.0, abs=1e-9)
     assert np.abs(traj.omega).max() <= 0.8 * 1.02
@@ -98,7 +98,7 @@ def test_trajectory_densifies_on_collision():
     assert len(traj.meta["waypoints"]) > len(corners)
     cells = np.rint(np.stack([traj.x, traj.y], axis=1)).astype(int)
     assert not g.blocked[cells[:, 1], cells[:, 0]].any()
-    loose = trajectory_from_path(path, waypoints=corners)      # no map: no check, no densification
+    loose = trajectory_from_path(path, waypoints=corners)  # no map: no check, no densification
     cells = np.rint(np.stack([loose.x, loose.y], axis=1)).astype(int)
     inside = (cells[:, 0] >= 0) & (cells[:, 0] < 8) & (cells[:, 1] >= 0) & (cells[:, 1] < 5)
     assert (~inside).any() or g.blocked[cells[inside, 1], cells[inside, 0]].any()
@@ -152,8 +152,8 @@ def test_benchmarks_return_consistent_dicts(tmp_path):
 def test_demo_stage_writes_plan_and_reference(tmp_path):
     from dmeda_ctrl.config import default_config
     from dmeda_ctrl.demo import DemoContext
-    from dmeda_ctrl.models.reference import load_reference
     from dmeda_ctrl.demo.plan import plan_stage
+    from dmeda_ctrl.models.reference import load_reference
 
     ctx = DemoContext(out=tmp_path, config=default_config(), seed=0, rng=np.random.default_rng(0), quick=True)
     out = plan_stage(ctx)

@@ -9,13 +9,32 @@ import pytest
 
 from dmeda_ctrl.models.reference import circle_reference, save_reference
 
-KEYS = ("position_error_max", "position_error_rms", "steady_position_error_max",
-        "disturbance_estimate_error_max", "overshoot_percent")
+KEYS = (
+    "position_error_max",
+    "position_error_rms",
+    "steady_position_error_max",
+    "disturbance_estimate_error_max",
+    "overshoot_percent",
+)
 
 
 def test_track_json_report(cli):
-    proc = cli("track", "--reference", "line", "--controller", "dme-da", "--duration", "8",
-               "--initial-offset", "0.3", "--eso-beta1", "160", "--eso-beta2", "110", "--json")
+    proc = cli(
+        "track",
+        "--reference",
+        "line",
+        "--controller",
+        "dme-da",
+        "--duration",
+        "8",
+        "--initial-offset",
+        "0.3",
+        "--eso-beta1",
+        "160",
+        "--eso-beta2",
+        "110",
+        "--json",
+    )
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.strip().splitlines()
     assert len(lines) == 1
@@ -31,8 +50,20 @@ def test_track_reference_file_plot_csv_and_bandwidth(cli, tmp_path):
     ref = tmp_path / "plan.json"
     save_reference(circle_reference(), ref, times=np.linspace(0.0, 6.0, 61))
     png, csv = tmp_path / "t.png", tmp_path / "t.csv"
-    proc = cli("track", "--reference", str(ref), "--eso-bandwidth", "10", "--plot", str(png),
-               "--csv", str(csv), "--disturbance", "square", "--json")
+    proc = cli(
+        "track",
+        "--reference",
+        str(ref),
+        "--eso-bandwidth",
+        "10",
+        "--plot",
+        str(png),
+        "--csv",
+        str(csv),
+        "--disturbance",
+        "square",
+        "--json",
+    )
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
     assert data["duration"] == pytest.approx(6.0)  # a file reference's own duration
@@ -41,12 +72,25 @@ def test_track_reference_file_plot_csv_and_bandwidth(cli, tmp_path):
 
 
 def test_track_text_output_with_noise_and_delay(cli):
-    proc = cli("track", "--reference", "line", "--duration", "3", "--noise", "0.2", "--seed", "3",
-               "--delay", "0.01")
+    proc = cli(
+        "track", "--reference", "line", "--duration", "3", "--noise", "0.2", "--seed", "3", "--delay", "0.01"
+    )
     assert proc.returncode == 0, proc.stderr
     assert "position error max" in proc.stdout and "overshoot" in proc.stdout
-    proc = cli("track", "--reference", "line", "--duration", "10", "--delay", "0.1",
-               "--delay-signal", "command", "--initial-offset", "0.5", "--json")
+    proc = cli(
+        "track",
+        "--reference",
+        "line",
+        "--duration",
+        "10",
+        "--delay",
+        "0.1",
+        "--delay-signal",
+        "command",
+        "--initial-offset",
+        "0.5",
+        "--json",
+    )
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
     assert data["delay"] == pytest.approx(0.1) and data["delay_signal"] == "command"
@@ -66,18 +110,21 @@ def _bad_file(tmp_path, name, **changes):
     return path
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--duration", "-1"], "--duration must be > 0"),
-    (["--duration", "nan"], "--duration must be finite"),
-    (["--noise", "-0.1"], "--noise must be >= 0"),
-    (["--delay", "-0.5"], "--delay must be >= 0"),
-    (["--eso-beta1", "160"], "--eso-beta1 and --eso-beta2 must be given together"),
-    (["--eso-beta1", "1", "--eso-beta2", "2", "--eso-bandwidth", "3"], "either --eso-beta1"),
-    (["--eso-bandwidth", "inf"], "--eso-bandwidth must be finite"),
-    (["--controller", "nope"], "unknown controller 'nope'; valid controllers: dme-da"),
-    (["--reference", "triangle"], "unknown reference 'triangle'"),
-    (["--noise", "0.1", "--method", "cvodes"], "--noise needs --method rk4"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--duration", "-1"], "--duration must be > 0"),
+        (["--duration", "nan"], "--duration must be finite"),
+        (["--noise", "-0.1"], "--noise must be >= 0"),
+        (["--delay", "-0.5"], "--delay must be >= 0"),
+        (["--eso-beta1", "160"], "--eso-beta1 and --eso-beta2 must be given together"),
+        (["--eso-beta1", "1", "--eso-beta2", "2", "--eso-bandwidth", "3"], "either --eso-beta1"),
+        (["--eso-bandwidth", "inf"], "--eso-bandwidth must be finite"),
+        (["--controller", "nope"], "unknown controller 'nope'; valid controllers: dme-da"),
+        (["--reference", "triangle"], "unknown reference 'triangle'"),
+        (["--noise", "0.1", "--method", "cvodes"], "--noise needs --method rk4"),
+    ],
+)
 def test_track_bad_input_exits_2_with_one_line(cli, args, message):
     proc = cli("track", "--duration", "1", *args) if "--duration" not in args else cli("track", *args)
     assert proc.returncode == 2

@@ -23,4 +23,5 @@ from __future__ import annotations
 from dmeda_ctrl._lazy import lazy_exports
 
 __all__, __getattr__, __dir__ = lazy_exports(
-    __name__, {"run_bench": "experiments", "EXPERIMENTS": "experiments", "executor": "runner"})
+    __name__, {"run_bench": "experiments", "EXPERIMENTS": "experiments", "executor": "runner"}
+)

@@ -25,7 +25,6 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.errors import BenchmarkError
-
 from dmeda_ctrl.io import atomic_path, atomic_write_text, dumps_json
 from dmeda_ctrl.optim import optimizer, problem
 from dmeda_ctrl.options import require_int
@@ -83,11 +82,19 @@ def run_seed(seed: int, function_index: int, run: int) -> int:
 def _one_run(task: tuple[str, str, int, int, int, int]) -> dict[str, Any]:
     algorithm, function, dim, budget, ants, seed = task
     res = optimizer(algorithm, protocol_options(algorithm, ants)).minimize(
-        problem(function, dim), Termination(max_evaluations=budget), seed=seed)
+        problem(function, dim), Termination(max_evaluations=budget), seed=seed
+    )
     if res.evaluations != budget:
         raise BenchmarkError(f"{algorithm} used {res.evaluations} evaluations, budget {budget}")
-    return {"algorithm": algorithm, "function": function, "seed": seed, "best": res.f_best,
-            "best_true": res.f_true, "time_s": res.time_s, "history": np.asarray(res.history)}
+    return {
+        "algorithm": algorithm,
+        "function": function,
+        "seed": seed,
+        "best": res.f_best,
+        "best_true": res.f_true,
+        "time_s": res.time_s,
+        "history": np.asarray(res.history),
+    }
 
 
 def _map(tasks: list[tuple], workers: int) -> list[dict[str, Any]]:
@@ -99,8 +106,13 @@ def _map(tasks: list[tuple], workers: int) -> list[dict[str, Any]]:
 
 def _stats(values: Sequence[float]) -> dict[str, float]:
     v = np.asarray(values, dtype=float)
-    return {"best": float(v.min()), "mean": float(v.mean()), "median": float(np.median(v)),
-            "worst": float(v.max()), "std": float(v.std(ddof=1)) if v.size > 1 else 0.0}
+    return {
+        "best": float(v.min()),
+        "mean": float(v.mean()),
+        "median": float(np.median(v)),
+        "worst": float(v.max()),
+        "std": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+    }
 
 
 def _settings(quick: bool, full: dict[str, int] | None = None, **given: Any) -> dict[str, int]:
@@ -113,10 +125,17 @@ def _settings(quick: bool, full: dict[str, int] | None = None, **given: Any) -> 
     return out
 
 
-def table1(runs: int | None = None, dim: int | None = None, iterations: int | None = None, ants: int | None = None,
-           seed: int = 0, algorithms: Sequence[str] = TABLE1_ALGORITHMS,
-           functions: Sequence[str] = ("schwefel12", "quartic"), workers: int = 1,
-           quick: bool = False) -> dict[str, Any]:
+def table1(
+    runs: int | None = None,
+    dim: int | None = None,
+    iterations: int | None = None,
+    ants: int | None = None,
+    seed: int = 0,
+    algorithms: Sequence[str] = TABLE1_ALGORITHMS,
+    functions: Sequence[str] = ("schwefel12", "quartic"),
+    workers: int = 1,
+    quick: bool = False,
+) -> dict[str, Any]:
     """Paper Table 1 at equal evaluation budgets (budget = iterations × ants per run).
 
     Parameters
@@ -140,8 +159,12 @@ def table1(runs: int | None = None, dim: int | None = None, iterations: int | No
     s = _settings(quick, runs=runs, dim=dim, iterations=iterations, ants=ants)
     budget = s["iterations"] * s["ants"]
     workers = require_int("workers", workers, 1)
-    tasks = [(a, f, s["dim"], budget, s["ants"], run_seed(seed, fi, r))
-             for fi, f in enumerate(functions) for a in algorithms for r in range(s["runs"])]
+    tasks = [
+        (a, f, s["dim"], budget, s["ants"], run_seed(seed, fi, r))
+        for fi, f in enumerate(functions)
+        for a in algorithms
+        for r in range(s["runs"])
+    ]
     for f in functions:  # validate names before spawning work
         problem(f, s["dim"])
     for a in algorithms:
@@ -156,15 +179,23 @@ def table1(runs: int | None = None, dim: int | None = None, iterations: int | No
             rows = [o for o in out if o["function"] == f and o["algorithm"] == a]
             st = _stats([o["best"] for o in rows])
             st_true = {f"{k}_true": v for k, v in _stats([o["best_true"] for o in rows]).items()}
-            results[f][a] = {**st, **st_true, "runs": [o["best"] for o in rows],
-                             "runs_true": [o["best_true"] for o in rows], "seeds": [o["seed"] for o in rows],
-                             "time_s_mean": float(np.mean([o["time_s"] for o in rows]))}
+            results[f][a] = {
+                **st,
+                **st_true,
+                "runs": [o["best"] for o in rows],
+                "runs_true": [o["best_true"] for o in rows],
+                "seeds": [o["seed"] for o in rows],
+                "time_s_mean": float(np.mean([o["time_s"] for o in rows])),
+            }
     ranking = {f: sorted(algorithms, key=lambda a: results[f][a]["mean"]) for f in functions}
-    return {"protocol": {**s, "budget": budget, "seed": seed, "workers": workers,
-                         "cpu_count": os.cpu_count()},
-            "results": results, "ranking_by_mean": ranking,
-            "paper": {f: TABLE1[f] for f in functions if f in TABLE1}, "paper_map": dict(TABLE1_ALGORITHM_MAP),
-            "time_s": wall}
+    return {
+        "protocol": {**s, "budget": budget, "seed": seed, "workers": workers, "cpu_count": os.cpu_count()},
+        "results": results,
+        "ranking_by_mean": ranking,
+        "paper": {f: TABLE1[f] for f in functions if f in TABLE1},
+        "paper_map": dict(TABLE1_ALGORITHM_MAP),
+        "time_s": wall,
+    }
 
 
 def _curve_on_grid(history: np.ndarray, grid: np.ndarray) -> np.ndarray:
@@ -174,10 +205,17 @@ def _curve_on_grid(history: np.ndarray, grid: np.ndarray) -> np.ndarray:
     return np.where(idx >= 0, best[np.clip(idx, 0, None)], np.inf)
 
 
-def fig7_convergence(functions: Sequence[str] = ("bent_cigar", "discus"), runs: int | None = None,
-                     dim: int | None = None, iterations: int | None = None, ants: int | None = None, seed: int = 0,
-                     algorithms: Sequence[str] = FIG7_ALGORITHMS, workers: int = 1,
-                     quick: bool = False) -> dict[str, Any]:
+def fig7_convergence(
+    functions: Sequence[str] = ("bent_cigar", "discus"),
+    runs: int | None = None,
+    dim: int | None = None,
+    iterations: int | None = None,
+    ants: int | None = None,
+    seed: int = 0,
+    algorithms: Sequence[str] = FIG7_ALGORITHMS,
+    workers: int = 1,
+    quick: bool = False,
+) -> dict[str, Any]:
     """Fig. 7: best-so-far value vs evaluations (median and quartiles over *runs*).
 
     Defaults (None): 5 runs, D = 30, 500 iterations, 50 ants (quick: as :func:`table1`).
@@ -191,8 +229,12 @@ def fig7_convergence(functions: Sequence[str] = ("bent_cigar", "discus"), runs: 
     """
     s = _settings(quick, _FULL_FIG7, runs=runs, dim=dim, iterations=iterations, ants=ants)
     budget = s["iterations"] * s["ants"]
-    tasks = [(a, f, s["dim"], budget, s["ants"], run_seed(seed, 100 + fi, r))
-             for fi, f in enumerate(functions) for a in algorithms for r in range(s["runs"])]
+    tasks = [
+        (a, f, s["dim"], budget, s["ants"], run_seed(seed, 100 + fi, r))
+        for fi, f in enumerate(functions)
+        for a in algorithms
+        for r in range(s["runs"])
+    ]
     t0 = time.perf_counter()
     out = _map(tasks, require_int("workers", workers, 1))
     grid = np.arange(1, s["iterations"] + 1) * s["ants"]
@@ -200,24 +242,37 @@ def fig7_convergence(functions: Sequence[str] = ("bent_cigar", "discus"), runs: 
     for f in functions:
         curves[f] = {}
         for a in algorithms:
-            C = np.array([_curve_on_grid(o["history"], grid) for o in out
-                          if o["function"] == f and o["algorithm"] == a])
+            C = np.array(
+                [
+                    _curve_on_grid(o["history"], grid)
+                    for o in out
+                    if o["function"] == f and o["algorithm"] == a
+                ]
+            )
             med = np.median(C, axis=0)
             i50 = min(49, grid.size - 1)
-            curves[f][a] = {"median": med.tolist(), "q25": np.quantile(C, 0.25, axis=0).tolist(),
-                            "q75": np.quantile(C, 0.75, axis=0).tolist(), "final_median": float(med[-1]),
-                            "at_iteration_50": float(med[i50])}
-    return {"protocol": {**s, "budget": budget, "seed": seed}, "evaluations": grid.tolist(),
-            "iterations": list(range(1, s["iterations"] + 1)), "curves": curves,
-            "time_s": time.perf_counter() - t0}
+            curves[f][a] = {
+                "median": med.tolist(),
+                "q25": np.quantile(C, 0.25, axis=0).tolist(),
+                "q75": np.quantile(C, 0.75, axis=0).tolist(),
+                "final_median": float(med[-1]),
+                "at_iteration_50": float(med[i50]),
+            }
+    return {
+        "protocol": {**s, "budget": budget, "seed": seed},
+        "evaluations": grid.tolist(),
+        "iterations": list(range(1, s["iterations"] + 1)),
+        "curves": curves,
+        "time_s": time.perf_counter() - t0,
+    }
 
 
 def plot_convergence(data: dict[str, Any], path: str | os.PathLike) -> None:
     """Write the Fig. 7 curves of :func:`fig7_convergence` to an image file (log scale)."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
 
     funcs = list(data["curves"])
     fig, axes = plt.subplots(1, len(funcs), figsize=(5.5 * len(funcs), 4), squeeze=False)
@@ -239,27 +294,43 @@ def plot_convergence(data: dict[str, Any], path: str | os.PathLike) -> None:
 
 def format_table1(data: dict[str, Any]) -> str:
     """Plain-text Table 1: ours (observed and noise-free) beside the paper's rows."""
-    lines = [f"Table 1 (D={data['protocol']['dim']}, {data['protocol']['iterations']} it x "
-             f"{data['protocol']['ants']} ants = {data['protocol']['budget']} evals, "
-             f"{data['protocol']['runs']} runs)"]
+    lines = [
+        f"Table 1 (D={data['protocol']['dim']}, {data['protocol']['iterations']} it x "
+        f"{data['protocol']['ants']} ants = {data['protocol']['budget']} evals, "
+        f"{data['protocol']['runs']} runs)"
+    ]
     inv = {v: k for k, v in data["paper_map"].items()}
     for f, per in data["results"].items():
         lines.append(f"{f}:")
-        lines.append(f"  {'algorithm':<10} {'best':>10} {'mean':>10} {'median':>10} {'worst':>10}   "
-                     f"{'mean(noise-free)':>16}")
+        lines.append(
+            f"  {'algorithm':<10} {'best':>10} {'mean':>10} {'median':>10} {'worst':>10}   "
+            f"{'mean(noise-free)':>16}"
+        )
         for a, r in per.items():
-            lines.append(f"  {a:<10} {r['best']:10.3e} {r['mean']:10.3e} {r['median']:10.3e} {r['worst']:10.3e}   "
-                         f"{r['mean_true']:16.3e}")
+            lines.append(
+                f"  {a:<10} {r['best']:10.3e} {r['mean']:10.3e} {r['median']:10.3e} {r['worst']:10.3e}   "
+                f"{r['mean_true']:16.3e}"
+            )
             paper = data["paper"].get(f, {}).get(inv.get(a, ""), None)
             if paper:
-                lines.append(f"  {'  paper ' + inv[a]:<10} {paper['best']:10.3e} {paper['mean']:10.3e} "
-                             f"{paper['median']:10.3e} {paper['worst']:10.3e}")
+                lines.append(
+                    f"  {'  paper ' + inv[a]:<10} {paper['best']:10.3e} {paper['mean']:10.3e} "
+                    f"{paper['median']:10.3e} {paper['worst']:10.3e}"
+                )
     return "\n".join(lines)
 
 
-def write_reports(out: str | os.PathLike, quick: bool = False, seed: int = 0, workers: int = 1,
-                  runs: int | None = None, dim: int | None = None, iterations: int | None = None,
-                  ants: int | None = None, algorithms: Sequence[str] = TABLE1_ALGORITHMS) -> dict[str, Any]:
+def write_reports(
+    out: str | os.PathLike,
+    quick: bool = False,
+    seed: int = 0,
+    workers: int = 1,
+    runs: int | None = None,
+    dim: int | None = None,
+    iterations: int | None = None,
+    ants: int | None = None,
+    algorithms: Sequence[str] = TABLE1_ALGORITHMS,
+) -> dict[str, Any]:
     """Run :func:`table1` and :func:`fig7_convergence` and write them into folder *out*.
 
     Files: ``table1.json``, ``table1.txt``, ``fig7.json``, ``fig7.png`` (atomic writes).
@@ -267,18 +338,25 @@ def write_reports(out: str | os.PathLike, quick: bool = False, seed: int = 0, wo
     "time_s"}`` (the shape of a ``dmeda bench`` / demo stage result).
     """
 
-
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     sizes = {"runs": runs, "dim": dim, "iterations": iterations, "ants": ants}
     t0 = time.perf_counter()
     t1 = table1(seed=seed, workers=workers, quick=quick, algorithms=algorithms, **sizes)
-    f7 = fig7_convergence(seed=seed, workers=workers, quick=quick, algorithms=algorithms,
-                          **{**sizes, "runs": None if runs is None else min(runs, 5)})
+    f7 = fig7_convergence(
+        seed=seed,
+        workers=workers,
+        quick=quick,
+        algorithms=algorithms,
+        **{**sizes, "runs": None if runs is None else min(runs, 5)},
+    )
     atomic_write_text(folder / "table1.json", dumps_json(t1))
     atomic_write_text(folder / "table1.txt", format_table1(t1) + "\n")
     atomic_write_text(folder / "fig7.json", dumps_json(f7))
     plot_convergence(f7, folder / "fig7.png")
-    return {"files": ["table1.json", "table1.txt", "fig7.json", "fig7.png"],
-            "table1_mean": {f: {a: r["mean"] for a, r in per.items()} for f, per in t1["results"].items()},
-            "ranking_by_mean": t1["ranking_by_mean"], "time_s": time.perf_counter() - t0}
+    return {
+        "files": ["table1.json", "table1.txt", "fig7.json", "fig7.png"],
+        "table1_mean": {f: {a: r["mean"] for a, r in per.items()} for f, per in t1["results"].items()},
+        "ranking_by_mean": t1["ranking_by_mean"],
+        "time_s": time.perf_counter() - t0,
+    }

@@ -30,8 +30,16 @@ import numpy as np
 from dmeda_ctrl.config import ESOGains, default_config
 from dmeda_ctrl.errors import SimulationError
 
-__all__ = ["DT", "CONTROLLER_COLUMNS", "SCENARIOS", "control_run", "control_repeats", "scenario_settings", "estimate_series",
-           "DELAY_AWARE_KF"]
+__all__ = [
+    "DT",
+    "CONTROLLER_COLUMNS",
+    "SCENARIOS",
+    "control_run",
+    "control_repeats",
+    "scenario_settings",
+    "estimate_series",
+    "DELAY_AWARE_KF",
+]
 
 #: Fixed RK4 step of every control experiment [s].
 DT = 1e-3
@@ -45,12 +53,22 @@ SCENARIOS: dict[str, dict[str, Any]] = {
     "fig9_line": dict(reference="line", disturbance="constant", duration=20.0, quick=5.0, offset=0.5),
     "fig9_circle": dict(reference="circle", disturbance="constant", duration=30.0, quick=5.0, offset=0.0),
     "fig10_square": dict(reference="line", disturbance="square", duration=300.0, quick=60.0, offset=0.0),
-    "fig11_velocity": dict(reference="circle", disturbance="constant", duration=20.0, quick=5.0, offset=0.3,
-                           at_rest=True),
-    "noise": dict(reference="circle", disturbance="constant", duration=30.0, quick=6.0, offset=0.0, noise=0.2),
+    "fig11_velocity": dict(
+        reference="circle", disturbance="constant", duration=20.0, quick=5.0, offset=0.3, at_rest=True
+    ),
+    "noise": dict(
+        reference="circle", disturbance="constant", duration=30.0, quick=6.0, offset=0.0, noise=0.2
+    ),
     "delay": dict(reference="line", disturbance="constant", duration=20.0, quick=5.0, offset=0.5, delay=0.1),
-    "delay_aware": dict(reference="line", disturbance="constant", duration=20.0, quick=5.0, offset=0.5,
-                        delay=0.1, delay_aware=True),
+    "delay_aware": dict(
+        reference="line",
+        disturbance="constant",
+        duration=20.0,
+        quick=5.0,
+        offset=0.5,
+        delay=0.1,
+        delay_aware=True,
+    ),
 }
 
 
@@ -70,8 +88,9 @@ def _config(column: str, delay_aware: bool):
     if column == "dme-da-paper-eso":
         config = dataclasses.replace(config, eso=ESOGains.paper())
     if delay_aware and column.startswith("dme-da"):
-        config = dataclasses.replace(config, dynamic=dataclasses.replace(
-            config.dynamic, kv=DELAY_AWARE_KF, komega=DELAY_AWARE_KF))
+        config = dataclasses.replace(
+            config, dynamic=dataclasses.replace(config.dynamic, kv=DELAY_AWARE_KF, komega=DELAY_AWARE_KF)
+        )
     return config
 
 
@@ -121,18 +140,32 @@ def _settling_time(t: np.ndarray, err: np.ndarray, tol: float) -> float:
 
 def _series(result, est: np.ndarray | None, every: int) -> dict[str, list]:
     s = slice(None, None, every)
-    out = {"t": result.t[s], "x": result.states[s, 0], "y": result.states[s, 1],
-           "v": result.states[s, 3], "omega": result.states[s, 4],
-           "x_r": result.refs[s, 0], "y_r": result.refs[s, 1], "v_r": result.refs[s, 3],
-           "omega_r": result.refs[s, 4], "position_error": result.position_error[s],
-           "xt_v": result.xt[s, 0]}
+    out = {
+        "t": result.t[s],
+        "x": result.states[s, 0],
+        "y": result.states[s, 1],
+        "v": result.states[s, 3],
+        "omega": result.states[s, 4],
+        "x_r": result.refs[s, 0],
+        "y_r": result.refs[s, 1],
+        "v_r": result.refs[s, 3],
+        "omega_r": result.refs[s, 4],
+        "position_error": result.position_error[s],
+        "xt_v": result.xt[s, 0],
+    }
     if est is not None:
         out["d_hat_v"] = est[s, 0]
     return {k: np.asarray(v, dtype=float).round(6).tolist() for k, v in out.items()}
 
 
-def control_run(scenario: str, column: str, seed: int, quick: bool = False, disturbance_scale: float = 1.0,
-                series_every: int = 0) -> dict[str, Any]:
+def control_run(
+    scenario: str,
+    column: str,
+    seed: int,
+    quick: bool = False,
+    disturbance_scale: float = 1.0,
+    series_every: int = 0,
+) -> dict[str, Any]:
     """One simulation of *column* in *scenario*; returns scalar metrics (and a series).
 
     Parameters
@@ -159,39 +192,52 @@ def control_run(scenario: str, column: str, seed: int, quick: bool = False, dist
     for name in ("disturbance_x", "disturbance_y", "disturbance_theta"):
         p[loop.parameter_names.index(name)] *= disturbance_scale
     x0 = loop.x0(s["offset"], at_rest=s["at_rest"])
-    out: dict[str, Any] = {"scenario": scenario, "controller": column, "seed": int(seed),
-                           "disturbance_scale": float(disturbance_scale), "duration": s["duration"],
-                           "diverged": False}
+    out: dict[str, Any] = {
+        "scenario": scenario,
+        "controller": column,
+        "seed": int(seed),
+        "disturbance_scale": float(disturbance_scale),
+        "duration": s["duration"],
+        "diverged": False,
+    }
     try:
         res = simulate(loop, s["duration"], dt=DT, simulator=sim, x0=x0, p=p, seed=int(seed))
     except SimulationError as exc:
         out.update(diverged=True, error=str(exc))
         return out
     m = res.metrics
-    out.update(position_error_max=m.position_error_max, position_error_rms=m.position_error_rms,
-               steady_position_error_max=m.steady_position_error_max,
-               lateral_error_max=m.lateral_error_max, overshoot_percent=m.overshoot_percent,
-               velocity_error_rms=m.velocity_error_rms, angular_velocity_error_rms=m.angular_velocity_error_rms,
-               itae_position=m.itae_position)
+    out.update(
+        position_error_max=m.position_error_max,
+        position_error_rms=m.position_error_rms,
+        steady_position_error_max=m.steady_position_error_max,
+        lateral_error_max=m.lateral_error_max,
+        overshoot_percent=m.overshoot_percent,
+        velocity_error_rms=m.velocity_error_rms,
+        angular_velocity_error_rms=m.angular_velocity_error_rms,
+        itae_position=m.itae_position,
+    )
     est = None
-    if scenario.startswith("fig10") or scenario.startswith("fig9") or scenario == "fig11_velocity":
+    if scenario.startswith(("fig10", "fig9")) or scenario == "fig11_velocity":
         est = estimate_series(column, loop, res)
         edges = loop.disturbance.profile.edges_until(res.t[-1])
         mask = estimation_mask(res.t, edges, 2.0, 2.0)
         err = np.abs(est[:, 0] - res.xt[:, 0])[mask]
-        out.update(estimate_error_max=float(err.max()), estimate_error_rms=float(np.sqrt(np.mean(err ** 2))))
+        out.update(estimate_error_max=float(err.max()), estimate_error_rms=float(np.sqrt(np.mean(err**2))))
     if scenario == "fig9_line":
         out.update(lateral_at_x_0_5=_lateral_at(res, 0.5), lateral_at_x_1_5=_lateral_at(res, 1.5))
     if scenario == "fig11_velocity":
         t = res.t
-        out.update(v_settling_s=_settling_time(t, res.states[:, 3] - res.refs[:, 3], 0.02),
-                   omega_settling_s=_settling_time(t, res.states[:, 4] - res.refs[:, 4], 0.02))
+        out.update(
+            v_settling_s=_settling_time(t, res.states[:, 3] - res.refs[:, 3], 0.02),
+            omega_settling_s=_settling_time(t, res.states[:, 4] - res.refs[:, 4], 0.02),
+        )
     if series_every > 0:
         out["series"] = _series(res, est, series_every)
     return out
 
 
-def control_repeats(scenario: str, column: str, seeds: list[int], disturbance_scales: list[float],
-                    quick: bool = False) -> list[dict[str, Any]]:
+def control_repeats(
+    scenario: str, column: str, seeds: list[int], disturbance_scales: list[float], quick: bool = False
+) -> list[dict[str, Any]]:
     """:func:`control_run` for each (seed, ε_d scale) pair — one task, one loop build."""
     return [control_run(scenario, column, s, quick, d) for s, d in zip(seeds, disturbance_scales)]

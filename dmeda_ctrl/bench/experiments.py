@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.io import atomic_directory
@@ -23,15 +23,16 @@ def table2(ctx: BenchContext) -> ExperimentResult:
     """Table 2: control rows (5 controller columns) + planning rows (planner columns)."""
     crow, craw, cnotes = exp_control.table2_control(ctx)
     prow, ptim, praw, pnotes = exp_planning.table2_planning(ctx)
-    res = ExperimentResult("table2", f"Table 2 — practical performance ({ctx.repeats()} repeats, mean ± std, "
-                           "Wilcoxon signed-rank p)",
-                           [Table("table2_control", "Table 2, control rows (columns: controllers; p vs DME-DA)",
-                                  crow),
-                            Table("table2_planning", "Table 2, planning rows (columns: planners; p vs DE-MMACO)",
-                                  prow),
-                            Table("table2_timing", "Table 2, time and memory rows (columns: planners)", ptim,
-                                  timing=True)],
-                           raw=[{"part": "control", **r} for r in craw] + [{"part": "planning", **r} for r in praw])
+    res = ExperimentResult(
+        "table2",
+        f"Table 2 — practical performance ({ctx.repeats()} repeats, mean ± std, Wilcoxon signed-rank p)",
+        [
+            Table("table2_control", "Table 2, control rows (columns: controllers; p vs DME-DA)", crow),
+            Table("table2_planning", "Table 2, planning rows (columns: planners; p vs DE-MMACO)", prow),
+            Table("table2_timing", "Table 2, time and memory rows (columns: planners)", ptim, timing=True),
+        ],
+        raw=[{"part": "control", **r} for r in craw] + [{"part": "planning", **r} for r in praw],
+    )
     res.notes += cnotes + pnotes
     res.notes += _table2_verdicts(crow, prow)
     return res
@@ -40,30 +41,46 @@ def table2(ctx: BenchContext) -> ExperimentResult:
 def _table2_verdicts(crow: list[dict], prow: list[dict]) -> list[str]:
     out = []
     by = {(r["row"], r["column"]): r for r in crow}
-    for key, label in (("square_wave_error", "square-wave error"), ("noise_error", "noise error"),
-                       ("delay_overshoot_delay_aware", "delay-aware overshoot")):
+    for key, label in (
+        ("square_wave_error", "square-wave error"),
+        ("noise_error", "noise error"),
+        ("delay_overshoot_delay_aware", "delay-aware overshoot"),
+    ):
         d = by.get((key, "DME-DA"))
         if d is None:
             continue
-        others = [r for (k, _), r in by.items() if k == key and r["column"] in ("PSO-GA-PID", "ACO-NN", "GA-SMC")]
-        better = [r["column"] for r in others if _finite(r["mean"]) and _finite(d["mean"]) and r["mean"] < d["mean"]]
+        others = [
+            r for (k, _), r in by.items() if k == key and r["column"] in ("PSO-GA-PID", "ACO-NN", "GA-SMC")
+        ]
+        better = [
+            r["column"] for r in others if _finite(r["mean"]) and _finite(d["mean"]) and r["mean"] < d["mean"]
+        ]
         if better:
-            out.append(f"NOT reproduced ({label}): {', '.join(better)} beat DME-DA on the mean "
-                       f"(DME-DA {d['ours']}).")
+            out.append(
+                f"NOT reproduced ({label}): {', '.join(better)} beat DME-DA on the mean (DME-DA {d['ours']})."
+            )
         else:
-            out.append(f"Reproduced in direction ({label}): DME-DA {d['ours']} is best among the four columns.")
+            out.append(
+                f"Reproduced in direction ({label}): DME-DA {d['ours']} is best among the four columns."
+            )
     g = {(r["row"], r["column"]): r for r in prow}
     succ = [r for r in prow if r["row"].endswith("_success")]
     if succ and all(_finite(r["mean"]) and r["mean"] == 100.0 for r in succ):
-        out.append("NOT reproduced (success rates): every planner, including the baselines, solves every "
-                   "connected map and every replanning run (100 %); the paper's 82–98.5 % gaps do not appear.")
+        out.append(
+            "NOT reproduced (success rates): every planner, including the baselines, solves every "
+            "connected map and every replanning run (100 %); the paper's 82–98.5 % gaps do not appear."
+        )
     de = g.get(("path_growth", "de-mmaco"))
     if de is not None:
-        out.append(f"Path growth: DE-MMACO {de['ours']} % over A* (paper 5.2 ± 0.12 %: ours is shorter, i.e. optimal "
-                   "on these maps); IACO and PSO-RRT rows give the baselines' growth.")
-    out.append("Time and memory are not comparable with the paper's MATLAB figures (125 ms, 45 MB): ours are "
-               "numba-compiled planning times and the tracemalloc peak of one planning call (Python "
-               "allocations only, not the process).")
+        out.append(
+            f"Path growth: DE-MMACO {de['ours']} % over A* (paper 5.2 ± 0.12 %: ours is shorter, i.e. optimal "
+            "on these maps); IACO and PSO-RRT rows give the baselines' growth."
+        )
+    out.append(
+        "Time and memory are not comparable with the paper's MATLAB figures (125 ms, 45 MB): ours are "
+        "numba-compiled planning times and the tracemalloc peak of one planning call (Python "
+        "allocations only, not the process)."
+    )
     return out
 
 
@@ -97,14 +114,32 @@ class BenchRun:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON summary (for ``--json``)."""
-        return {"out": str(self.out), "seconds": self.seconds, "settings": self.settings,
-                "experiments": {r.name: {"title": r.title, "seconds": r.seconds, "figures": r.figures,
-                                         "tables": [t.name for t in r.tables], "notes": r.notes}
-                                for r in self.results}}
+        return {
+            "out": str(self.out),
+            "seconds": self.seconds,
+            "settings": self.settings,
+            "experiments": {
+                r.name: {
+                    "title": r.title,
+                    "seconds": r.seconds,
+                    "figures": r.figures,
+                    "tables": [t.name for t in r.tables],
+                    "notes": r.notes,
+                }
+                for r in self.results
+            },
+        }
 
 
-def run_bench(experiments: Sequence[str], out: str | Path, quick: bool = False, runs: int | None = None,
-              seed: int = 0, executor: Executor | None = None, progress=None) -> BenchRun:
+def run_bench(
+    experiments: Sequence[str],
+    out: str | Path,
+    quick: bool = False,
+    runs: int | None = None,
+    seed: int = 0,
+    executor: Executor | None = None,
+    progress=None,
+) -> BenchRun:
     """Run *experiments* and write the report folder *out* atomically.
 
     Parameters
@@ -122,20 +157,26 @@ def run_bench(experiments: Sequence[str], out: str | Path, quick: bool = False, 
     """
     names: list[str] = []
     for e in experiments:
-        for n in (ALL if e == "all" else (e,)):
+        for n in ALL if e == "all" else (e,):
             n = EXPERIMENTS.canonical(n)
             if n not in names:
                 names.append(n)
     if runs is not None and (isinstance(runs, bool) or not isinstance(runs, int) or runs < 2):
         raise ConfigError(f"--runs must be an integer >= 2, got {runs!r}")
-    settings = {"experiments": names, "quick": quick, "runs": runs, "seed": seed,
-                "executor": executor.kind if executor else "serial",
-                "workers": executor.workers if executor else 1}
+    settings = {
+        "experiments": names,
+        "quick": quick,
+        "runs": runs,
+        "seed": seed,
+        "executor": executor.kind if executor else "serial",
+        "workers": executor.workers if executor else 1,
+    }
     t0 = time.perf_counter()
     results = []
     with atomic_directory(out) as tmp:
-        ctx = BenchContext(out=Path(tmp), quick=quick, runs=runs, seed=seed, executor=executor,
-                           workers=settings["workers"])
+        ctx = BenchContext(
+            out=Path(tmp), quick=quick, runs=runs, seed=seed, executor=executor, workers=settings["workers"]
+        )
         for n in names:
             if progress is not None:
                 progress(n)

@@ -47,8 +47,13 @@ def fig9_figure(runs: list[dict], path: Path, labels: dict[str, str]) -> None:
         for c, s in data.items():
             a.plot(s["x"], s["y"], color=_COLOURS.get(c), lw=1, label=labels.get(c, c))
             if scenario == "fig9_circle":
-                ax[0, 2].semilogy(s["t"], np.maximum(s["position_error"], 1e-6), color=_COLOURS.get(c), lw=1,
-                                  label=labels.get(c, c))
+                ax[0, 2].semilogy(
+                    s["t"],
+                    np.maximum(s["position_error"], 1e-6),
+                    color=_COLOURS.get(c),
+                    lw=1,
+                    label=labels.get(c, c),
+                )
         a.set_title("(a) straight line, 0.5 m offset" if col == 0 else "(b) circle R = 2 m")
         a.set_xlabel("x [m]")
         a.set_ylabel("y [m]")
@@ -73,8 +78,13 @@ def fig10_figure(runs: list[dict], path: Path, labels: dict[str, str]) -> None:
         if "d_hat_v" not in s:
             continue
         ax[0, 0].plot(s["t"], s["d_hat_v"], color=_COLOURS.get(c), lw=1, label=labels.get(c, c))
-        ax[1, 0].semilogy(s["t"], np.maximum(np.abs(s["d_hat_v"] - s["xt_v"]), 1e-6), color=_COLOURS.get(c), lw=1,
-                          label=labels.get(c, c))
+        ax[1, 0].semilogy(
+            s["t"],
+            np.maximum(np.abs(s["d_hat_v"] - s["xt_v"]), 1e-6),
+            color=_COLOURS.get(c),
+            lw=1,
+            label=labels.get(c, c),
+        )
     ax[1, 0].axhline(0.5, color="k", ls=":", lw=1, label="paper DME-DA bound 0.5")
     ax[0, 0].set_ylabel("disturbance on v [m/s²]")
     ax[0, 0].set_title("Fig. 10: square-wave disturbance estimation")
@@ -125,8 +135,12 @@ def fig8_figure(run: dict[str, Any], path: Path) -> None:
         a.plot([0], [0], "go")
         a.plot([size - 1], [size - 1], "b*", ms=10)
         ratio = r["ratio_to_astar"]
-        a.set_title(f"{n}: L = {r['length']:.2f}" + (f" ({ratio:.3f}× A*)" if ratio else "") if r["found"]
-                    else f"{n}: not found", fontsize=8)
+        a.set_title(
+            f"{n}: L = {r['length']:.2f}" + (f" ({ratio:.3f}× A*)" if ratio else "")
+            if r["found"]
+            else f"{n}: not found",
+            fontsize=8,
+        )
         a.set_xticks([])
         a.set_yticks([])
     _save(fig, path)

@@ -11,9 +11,19 @@ columns: the paper never says which planner each controller column used.
 
 from __future__ import annotations
 
-
-__all__ = ["TABLE1", "TABLE1_ALGORITHM_MAP", "FIG7", "FIG8", "FIG9", "FIG10", "FIG11", "TABLE2",
-           "TABLE2_COLUMNS", "TABLE2_TEXT", "CONTROLLERS"]
+__all__ = [
+    "TABLE1",
+    "TABLE1_ALGORITHM_MAP",
+    "FIG7",
+    "FIG8",
+    "FIG9",
+    "FIG10",
+    "FIG11",
+    "TABLE2",
+    "TABLE2_COLUMNS",
+    "TABLE2_TEXT",
+    "CONTROLLERS",
+]
 
 #: function -> paper algorithm -> statistic -> value
 TABLE1: dict[str, dict[str, dict[str, float]]] = {
@@ -38,16 +48,23 @@ TABLE2_COLUMNS = {"dme-da": "DME-DA", "pso-ga-pid": "PSO-GA-PID", "aco-nn": "ACO
 
 #: Fig. 7 claims (objective value of the best-so-far at an iteration).
 FIG7 = {
-    "bent_cigar": {"de-mmaco": "converges rapidly and stabilises at 0",
-                   "at_iteration_50": {"pso": 0.04, "acor": 0.12}},
-    "discus": {"de-mmaco": "approaches 0 at iteration 40",
-               "at_iteration_40": {"pso": 400.0},
-               "acor": "large fluctuations between iterations 10 and 100, stable only after 200"},
+    "bent_cigar": {
+        "de-mmaco": "converges rapidly and stabilises at 0",
+        "at_iteration_50": {"pso": 0.04, "acor": 0.12},
+    },
+    "discus": {
+        "de-mmaco": "approaches 0 at iteration 40",
+        "at_iteration_40": {"pso": 400.0},
+        "acor": "large fluctuations between iterations 10 and 100, stable only after 200",
+    },
 }
 
 #: Fig. 8 claims: path length increase relative to DE-MMACO (DE-MMACO = global shortest).
-FIG8 = {"de-mmaco_ratio_to_shortest": 1.00, "iaco_vs_demmaco_percent": 15.0,
-        "psorrt_vs_demmaco_percent": 13.0}
+FIG8 = {
+    "de-mmaco_ratio_to_shortest": 1.00,
+    "iaco_vs_demmaco_percent": 15.0,
+    "psorrt_vs_demmaco_percent": 13.0,
+}
 
 #: Fig. 9 claims [m].
 FIG9 = {
@@ -79,41 +96,95 @@ FIG11 = {
 #: Table 2: row key -> {"label", "unit", values: column -> (mean, std, significant)}.
 TABLE2 = {
     "square_wave_error": {
-        "label": "Square wave disturbance error", "unit": "m/s²",
-        "values": {"dme-da": (0.50, 0.012, False), "pso-ga-pid": (3.00, 0.072, False),
-                   "aco-nn": (2.20, 0.053, True), "ga-smc": (2.20, 0.05, True)}},
+        "label": "Square wave disturbance error",
+        "unit": "m/s²",
+        "values": {
+            "dme-da": (0.50, 0.012, False),
+            "pso-ga-pid": (3.00, 0.072, False),
+            "aco-nn": (2.20, 0.053, True),
+            "ga-smc": (2.20, 0.05, True),
+        },
+    },
     "noise_error": {
-        "label": "Error under 20% speed noise", "unit": "m",
-        "values": {"dme-da": (0.08, 0.002, False), "pso-ga-pid": (0.35, 0.008, False),
-                   "aco-nn": (0.25, 0.006, True), "ga-smc": (0.25, 0.0004, True)}},
+        "label": "Error under 20% speed noise",
+        "unit": "m",
+        "values": {
+            "dme-da": (0.08, 0.002, False),
+            "pso-ga-pid": (0.35, 0.008, False),
+            "aco-nn": (0.25, 0.006, True),
+            "ga-smc": (0.25, 0.0004, True),
+        },
+    },
     "delay_overshoot": {
-        "label": "100 ms delay overshoot", "unit": "%",
-        "values": {"dme-da": (4.2, 0.10, False), "pso-ga-pid": (25.3, 0.61, True),
-                   "aco-nn": (15.2, 0.36, True), "ga-smc": (15.2, 0.36, True)}},
+        "label": "100 ms delay overshoot",
+        "unit": "%",
+        "values": {
+            "dme-da": (4.2, 0.10, False),
+            "pso-ga-pid": (25.3, 0.61, True),
+            "aco-nn": (15.2, 0.36, True),
+            "ga-smc": (15.2, 0.36, True),
+        },
+    },
     "replanning_success": {
-        "label": "Success rate of dynamic obstacle replanning", "unit": "%",
-        "values": {"dme-da": (96.0, 2.30, False), "pso-ga-pid": (82.0, 1.97, True),
-                   "aco-nn": (87.0, 2.09, True), "ga-smc": (87.0, 2.09, True)}},
+        "label": "Success rate of dynamic obstacle replanning",
+        "unit": "%",
+        "values": {
+            "dme-da": (96.0, 2.30, False),
+            "pso-ga-pid": (82.0, 1.97, True),
+            "aco-nn": (87.0, 2.09, True),
+            "ga-smc": (87.0, 2.09, True),
+        },
+    },
     "grid20_success": {
-        "label": "20x20 grid success rate", "unit": "%",
-        "values": {"dme-da": (100.0, 0.0, False), "pso-ga-pid": (92.0, 2.21, True),
-                   "aco-nn": (96.0, 2.30, True), "ga-smc": (96.0, 2.30, True)}},
+        "label": "20x20 grid success rate",
+        "unit": "%",
+        "values": {
+            "dme-da": (100.0, 0.0, False),
+            "pso-ga-pid": (92.0, 2.21, True),
+            "aco-nn": (96.0, 2.30, True),
+            "ga-smc": (96.0, 2.30, True),
+        },
+    },
     "grid50_success": {
-        "label": "50x50 grid success rate", "unit": "%",
-        "values": {"dme-da": (98.5, 2.36, False), "pso-ga-pid": (85.3, 2.05, True),
-                   "aco-nn": (89.7, 2.15, True), "ga-smc": (89.7, 2.15, True)}},
+        "label": "50x50 grid success rate",
+        "unit": "%",
+        "values": {
+            "dme-da": (98.5, 2.36, False),
+            "pso-ga-pid": (85.3, 2.05, True),
+            "aco-nn": (89.7, 2.15, True),
+            "ga-smc": (89.7, 2.15, True),
+        },
+    },
     "path_growth": {
-        "label": "Path length growth rate", "unit": "%",
-        "values": {"dme-da": (5.2, 0.12, False), "pso-ga-pid": (16.8, 0.40, True),
-                   "aco-nn": (14.9, 0.36, True), "ga-smc": (14.9, 0.36, True)}},
+        "label": "Path length growth rate",
+        "unit": "%",
+        "values": {
+            "dme-da": (5.2, 0.12, False),
+            "pso-ga-pid": (16.8, 0.40, True),
+            "aco-nn": (14.9, 0.36, True),
+            "ga-smc": (14.9, 0.36, True),
+        },
+    },
     "planning_time": {
-        "label": "Single planning time", "unit": "ms",
-        "values": {"dme-da": (125.0, 3.0, False), "pso-ga-pid": (156.0, 3.7, True),
-                   "aco-nn": (138.0, 3.3, True), "ga-smc": (138.0, 3.3, True)}},
+        "label": "Single planning time",
+        "unit": "ms",
+        "values": {
+            "dme-da": (125.0, 3.0, False),
+            "pso-ga-pid": (156.0, 3.7, True),
+            "aco-nn": (138.0, 3.3, True),
+            "ga-smc": (138.0, 3.3, True),
+        },
+    },
     "planning_memory": {
-        "label": "Memory usage", "unit": "MB",
-        "values": {"dme-da": (45.0, 1.1, False), "pso-ga-pid": (52.0, 1.2, True),
-                   "aco-nn": (48.0, 1.3, True), "ga-smc": (46.0, 1.1, False)}},
+        "label": "Memory usage",
+        "unit": "MB",
+        "values": {
+            "dme-da": (45.0, 1.1, False),
+            "pso-ga-pid": (52.0, 1.2, True),
+            "aco-nn": (48.0, 1.3, True),
+            "ga-smc": (46.0, 1.1, False),
+        },
+    },
 }
 
 #: Claims in the Table 2 text.

@@ -21,8 +21,16 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PLANNERS", "grid_repeat", "replanning_repeat", "fig8_run", "movingai_run", "grid3d_run",
-           "random_grid_run", "MOVINGAI_MAPS"]
+__all__ = [
+    "PLANNERS",
+    "grid_repeat",
+    "replanning_repeat",
+    "fig8_run",
+    "movingai_run",
+    "grid3d_run",
+    "random_grid_run",
+    "MOVINGAI_MAPS",
+]
 
 #: Planners of the planning experiments (A* = optimum / anchor).
 PLANNERS = ("de-mmaco", "mmas", "iaco", "pso-rrt", "astar")
@@ -35,24 +43,37 @@ def _clean(d: dict[str, Any]) -> dict[str, Any]:
     return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
 
 
-def grid_repeat(size: int, maps: int, seed: int, density: float = 0.25, memory: bool = True) -> dict[str, Any]:
+def grid_repeat(
+    size: int, maps: int, seed: int, density: float = 0.25, memory: bool = True
+) -> dict[str, Any]:
     """One Table 2 repeat on random *size*×*size* grids: per-planner summary."""
     from dmeda_ctrl.planners.benchmark import random_grid_benchmark
 
     res = random_grid_benchmark(size, density, maps=maps, algorithms=PLANNERS, seed=int(seed), memory=memory)
-    return {"size": size, "maps": maps, "seed": int(seed),
-            "results": {k: _clean(v) for k, v in res["results"].items()}}
+    return {
+        "size": size,
+        "maps": maps,
+        "seed": int(seed),
+        "results": {k: _clean(v) for k, v in res["results"].items()},
+    }
 
 
-def replanning_repeat(runs: int, seed: int, size: int = 20, density: float = 0.2,
-                      n_obstacles: int = 5) -> dict[str, Any]:
+def replanning_repeat(
+    runs: int, seed: int, size: int = 20, density: float = 0.2, n_obstacles: int = 5
+) -> dict[str, Any]:
     """One Table 2 repeat of dynamic-obstacle replanning: per-planner success rate."""
     from dmeda_ctrl.planners.benchmark import replanning_benchmark
 
-    res = replanning_benchmark(size, density, runs=runs, n_obstacles=n_obstacles, algorithms=PLANNERS,
-                               seed=int(seed))
-    return {"size": size, "runs": runs, "seed": int(seed), "n_obstacles": n_obstacles,
-            "results": {k: _clean(v) for k, v in res["results"].items()}}
+    res = replanning_benchmark(
+        size, density, runs=runs, n_obstacles=n_obstacles, algorithms=PLANNERS, seed=int(seed)
+    )
+    return {
+        "size": size,
+        "runs": runs,
+        "seed": int(seed),
+        "n_obstacles": n_obstacles,
+        "results": {k: _clean(v) for k, v in res["results"].items()},
+    }
 
 
 def fig8_run(map_seed: int, seed: int, size: int = 30, density: float = 0.25) -> dict[str, Any]:
@@ -62,15 +83,25 @@ def fig8_run(map_seed: int, seed: int, size: int = 30, density: float = 0.25) ->
 
     grid, optimum = random_connected_grid((size, size), density, np.random.default_rng(int(map_seed)))
     problem = PlanningProblem(grid, (0, 0), (size - 1, size - 1))
-    out: dict[str, Any] = {"map_seed": int(map_seed), "seed": int(seed), "size": size, "density": density,
-                           "astar_length": float(optimum), "results": {}}
+    out: dict[str, Any] = {
+        "map_seed": int(map_seed),
+        "seed": int(seed),
+        "size": size,
+        "density": density,
+        "astar_length": float(optimum),
+        "results": {},
+    }
     for name in PLANNERS:
         r = planner(name).solve(problem, seed=int(seed))
-        out["results"][name] = {"found": bool(r.found), "length": float(r.length) if r.found else None,
-                                "smoothed_length": float(r.smoothed_length) if r.found else None,
-                                "ratio_to_astar": float(r.length / optimum) if r.found else None,
-                                "time_ms": float(r.time_ms), "heuristic": r.heuristic,
-                                "path": [list(map(int, c)) for c in r.path]}
+        out["results"][name] = {
+            "found": bool(r.found),
+            "length": float(r.length) if r.found else None,
+            "smoothed_length": float(r.smoothed_length) if r.found else None,
+            "ratio_to_astar": float(r.length / optimum) if r.found else None,
+            "time_ms": float(r.time_ms),
+            "heuristic": r.heuristic,
+            "path": [list(map(int, c)) for c in r.path],
+        }
     return out
 
 

@@ -70,12 +70,17 @@ def _settings_text(settings: dict[str, Any]) -> str:
 
 
 def _markdown(results: list[ExperimentResult], settings: dict[str, Any], seconds: float) -> str:
-    out = ["# dmeda bench — reproduction of the paper's §4", "",
-           f"Settings: `{_settings_text(settings)}`; total wall time {seconds:.1f} s on {os.cpu_count()} CPU(s) "
-           "(shared machine: timings are noisy).", "",
-           "Columns named `paper…` (and the `paper` column of Table 2) hold the paper's numbers; A* is the "
-           "planning anchor, scipy DE and CMA-ES the optimisation anchors. Notes state plainly which claims "
-           "we do not reproduce.", ""]
+    out = [
+        "# dmeda bench — reproduction of the paper's §4",
+        "",
+        f"Settings: `{_settings_text(settings)}`; total wall time {seconds:.1f} s on {os.cpu_count()} CPU(s) "
+        "(shared machine: timings are noisy).",
+        "",
+        "Columns named `paper…` (and the `paper` column of Table 2) hold the paper's numbers; A* is the "
+        "planning anchor, scipy DE and CMA-ES the optimisation anchors. Notes state plainly which claims "
+        "we do not reproduce.",
+        "",
+    ]
     for r in results:
         out += [f"## {r.title}", "", f"Run time {r.seconds:.1f} s.", ""]
         out += [f"- {n}" for n in r.notes]
@@ -108,13 +113,24 @@ def _html(results: list[ExperimentResult], settings: dict[str, Any], seconds: fl
             p = folder / f
             if p.is_file():
                 images.append({"name": f, "data": base64.b64encode(p.read_bytes()).decode("ascii")})
-        view.append({"name": r.name, "title": r.title, "seconds": r.seconds, "notes": r.notes, "tables": tables,
-                     "images": images})
-    return env.get_template("index.html.j2").render(results=view, settings_text=_settings_text(settings),
-                                                    seconds=seconds, cpu=os.cpu_count())
+        view.append(
+            {
+                "name": r.name,
+                "title": r.title,
+                "seconds": r.seconds,
+                "notes": r.notes,
+                "tables": tables,
+                "images": images,
+            }
+        )
+    return env.get_template("index.html.j2").render(
+        results=view, settings_text=_settings_text(settings), seconds=seconds, cpu=os.cpu_count()
+    )
 
 
-def write_report(folder: Path, results: list[ExperimentResult], settings: dict[str, Any], seconds: float) -> None:
+def write_report(
+    folder: Path, results: list[ExperimentResult], settings: dict[str, Any], seconds: float
+) -> None:
     """Write every CSV, summary.md, index.html and results.json into *folder*."""
     (folder / "tables").mkdir(exist_ok=True)
     (folder / "raw").mkdir(exist_ok=True)
@@ -125,8 +141,20 @@ def write_report(folder: Path, results: list[ExperimentResult], settings: dict[s
             atomic_write_text(folder / "raw" / f"{r.name}_runs.csv", csv_text(r.raw))
     atomic_write_text(folder / "summary.md", _markdown(results, settings, seconds))
     atomic_write_text(folder / "index.html", _html(results, settings, seconds, folder))
-    meta = {"settings": settings, "seconds": seconds, "cpu_count": os.cpu_count(),
-            "experiments": {r.name: {"title": r.title, "seconds": r.seconds, "notes": r.notes,
-                                     "figures": r.figures, "tables": [t.name for t in r.tables],
-                                     "data": r.data} for r in results}}
+    meta = {
+        "settings": settings,
+        "seconds": seconds,
+        "cpu_count": os.cpu_count(),
+        "experiments": {
+            r.name: {
+                "title": r.title,
+                "seconds": r.seconds,
+                "notes": r.notes,
+                "figures": r.figures,
+                "tables": [t.name for t in r.tables],
+                "data": r.data,
+            }
+            for r in results
+        },
+    }
     atomic_write_text(folder / "results.json", dumps_json(meta, indent=2) + "\n")

@@ -112,7 +112,7 @@ def fmt(value: Any, digits: int = 3) -> str:
         return "yes" if value else "no"
     if isinstance(value, (int, np.integer)):
         return str(int(value))
-    if isinstance(value, float) or isinstance(value, np.floating):
+    if isinstance(value, (float, np.floating)):
         if not math.isfinite(value):
             return "n/a"
         if value != 0 and (abs(value) < 1e-3 or abs(value) >= 1e5):

@@ -68,8 +68,9 @@ class Executor:
         Show a tqdm bar on stderr.
     """
 
-    def __init__(self, kind: str = "process", workers: int = 2, scheduler: Any = None,
-                 progress: bool = False) -> None:
+    def __init__(
+        self, kind: str = "process", workers: int = 2, scheduler: Any = None, progress: bool = False
+    ) -> None:
         if kind not in EXECUTORS:
             raise ConfigError(f"executor must be one of {', '.join(EXECUTORS)}, got {kind!r}")
         if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
@@ -104,13 +105,16 @@ class Executor:
             try:
                 from distributed import Client
             except ImportError:  # pragma: no cover - optional dependency
-                raise BenchmarkError("--executor dask needs dask.distributed (pip install 'dask[distributed]')") \
-                    from None
+                raise BenchmarkError(
+                    "--executor dask needs dask.distributed (pip install 'dask[distributed]')"
+                ) from None
             if isinstance(self.scheduler, str):
                 try:
                     self._client = Client(self.scheduler, timeout="10s")
                 except (OSError, TimeoutError) as exc:
-                    raise BenchmarkError(f"cannot connect to dask scheduler {self.scheduler}: {exc}") from None
+                    raise BenchmarkError(
+                        f"cannot connect to dask scheduler {self.scheduler}: {exc}"
+                    ) from None
             else:
                 self._client = self.scheduler
         return self._client
@@ -167,12 +171,12 @@ def _bar(total: int, description: str, enabled: bool):
         from tqdm import tqdm
     except ImportError:  # pragma: no cover
         return _NoBar()
-    return tqdm(total=total, desc=description, file=sys.stderr, leave=False,
-                disable=not sys.stderr.isatty())
+    return tqdm(total=total, desc=description, file=sys.stderr, leave=False, disable=not sys.stderr.isatty())
 
 
-def executor(kind: str = "process", workers: int | None = None, scheduler: Any = None,
-             progress: bool = False) -> Executor:
+def executor(
+    kind: str = "process", workers: int | None = None, scheduler: Any = None, progress: bool = False
+) -> Executor:
     """Factory for :class:`Executor` (``workers`` default: 2, capped at the CPU count)."""
     if workers is None:
         workers = max(1, min(2, os.cpu_count() or 1))
@@ -182,4 +186,3 @@ def executor(kind: str = "process", workers: int | None = None, scheduler: Any =
 def map_tasks(ex: Executor | None, tasks: Sequence[Task], description: str = "") -> list[Any]:
     """``ex.map(tasks)`` or a serial run when *ex* is None."""
     return (ex or Executor("serial")).map(tasks, description)
-

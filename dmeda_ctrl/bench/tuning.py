@@ -43,8 +43,6 @@ import numpy as np
 from dmeda_ctrl.config import Config, default_config
 from dmeda_ctrl.errors import ConfigError, SimulationError
 from dmeda_ctrl.io import atomic_write_text, to_jsonable
-from dmeda_ctrl.options import require_nonnegative, require_positive
-
 from dmeda_ctrl.models.baselines import (
     BASELINE_NAMES,
     UNTUNED_GAINS,
@@ -55,6 +53,7 @@ from dmeda_ctrl.models.closed_loop import closed_loop
 from dmeda_ctrl.models.disturbance import DisturbanceSpec, step
 from dmeda_ctrl.models.simulate import fixed_step_simulator, simulate
 from dmeda_ctrl.optim import minimize
+from dmeda_ctrl.options import require_nonnegative, require_positive
 
 __all__ = [
     "TuningScenario",
@@ -80,19 +79,31 @@ TUNING_ALGORITHMS = {"pso-ga-pid": "pso-ga", "aco-nn": "acor", "ga-smc": "ga"}
 #: (parameter, lower, upper, log-scaled) per baseline.
 SEARCH_SPACES: dict[str, tuple[tuple[str, float, float, bool], ...]] = {
     "pso-ga-pid": (
-        ("pid_kp_v", 0.5, 200.0, True), ("pid_ki_v", 0.1, 500.0, True), ("pid_kd_v", 1e-3, 2.0, True),
-        ("pid_kp_omega", 0.5, 200.0, True), ("pid_ki_omega", 0.1, 500.0, True),
-        ("pid_kd_omega", 1e-3, 2.0, True), ("pid_n", 10.0, 200.0, True), ("pid_windup", 5.0, 100.0, True),
+        ("pid_kp_v", 0.5, 200.0, True),
+        ("pid_ki_v", 0.1, 500.0, True),
+        ("pid_kd_v", 1e-3, 2.0, True),
+        ("pid_kp_omega", 0.5, 200.0, True),
+        ("pid_ki_omega", 0.1, 500.0, True),
+        ("pid_kd_omega", 1e-3, 2.0, True),
+        ("pid_n", 10.0, 200.0, True),
+        ("pid_windup", 5.0, 100.0, True),
     ),
     "aco-nn": (
-        ("nn_k_v", 0.5, 200.0, True), ("nn_k_omega", 0.5, 200.0, True),
-        ("nn_gamma_v", 0.1, 2000.0, True), ("nn_gamma_omega", 0.1, 2000.0, True),
-        ("nn_sigma", 1e-4, 1.0, True), ("nn_width", 0.2, 3.0, True),
+        ("nn_k_v", 0.5, 200.0, True),
+        ("nn_k_omega", 0.5, 200.0, True),
+        ("nn_gamma_v", 0.1, 2000.0, True),
+        ("nn_gamma_omega", 0.1, 2000.0, True),
+        ("nn_sigma", 1e-4, 1.0, True),
+        ("nn_width", 0.2, 3.0, True),
     ),
     "ga-smc": (
-        ("smc_lambda_v", 0.1, 50.0, True), ("smc_k_v", 0.1, 50.0, True), ("smc_phi_v", 0.01, 2.0, True),
-        ("smc_eta_v", 0.1, 200.0, True), ("smc_lambda_omega", 0.1, 50.0, True),
-        ("smc_k_omega", 0.1, 50.0, True), ("smc_phi_omega", 0.01, 2.0, True),
+        ("smc_lambda_v", 0.1, 50.0, True),
+        ("smc_k_v", 0.1, 50.0, True),
+        ("smc_phi_v", 0.01, 2.0, True),
+        ("smc_eta_v", 0.1, 200.0, True),
+        ("smc_lambda_omega", 0.1, 50.0, True),
+        ("smc_k_omega", 0.1, 50.0, True),
+        ("smc_phi_omega", 0.01, 2.0, True),
         ("smc_eta_omega", 0.1, 200.0, True),
     ),
 }
@@ -157,8 +168,9 @@ class TuningProblem:
     config : Config, optional
     """
 
-    def __init__(self, controller: str, scenario: TuningScenario | None = None,
-                 config: Config | None = None) -> None:
+    def __init__(
+        self, controller: str, scenario: TuningScenario | None = None, config: Config | None = None
+    ) -> None:
 
         if controller not in SEARCH_SPACES:
             raise ConfigError(f"unknown baseline {controller!r}; baselines: {', '.join(BASELINE_NAMES)}")
@@ -195,7 +207,7 @@ class TuningProblem:
     def to_gains(self, u: np.ndarray) -> np.ndarray:
         """Search coordinates -> gains."""
         u = np.asarray(u, dtype=float)
-        return np.where(self._log, 10.0 ** u, u)
+        return np.where(self._log, 10.0**u, u)
 
     def to_coordinates(self, gains: np.ndarray) -> np.ndarray:
         """Gains -> search coordinates (clipped into the box)."""
@@ -251,8 +263,14 @@ def _algorithm_options(algorithm: str, budget: int) -> dict[str, Any]:
     return {}
 
 
-def tune(controller: str, budget: int = 300, seed: int = 0, scenario: TuningScenario | None = None,
-         config: Config | None = None, algorithm: str | None = None) -> TuningRecord:
+def tune(
+    controller: str,
+    budget: int = 300,
+    seed: int = 0,
+    scenario: TuningScenario | None = None,
+    config: Config | None = None,
+    algorithm: str | None = None,
+) -> TuningRecord:
     """Tune baseline *controller* and return the record (does not write anything).
 
     Parameters
@@ -273,25 +291,44 @@ def tune(controller: str, budget: int = 300, seed: int = 0, scenario: TuningScen
     prob = TuningProblem(controller, scenario, config)
     untuned = np.array([UNTUNED_GAINS[controller][n] for n in prob.param_names])
     cost0 = prob.cost(untuned)
-    res = minimize(prob.cost_of_coordinates, prob.lower, prob.upper, algorithm=algorithm,
-                   max_evaluations=int(budget), seed=int(seed),
-                   options=_algorithm_options(algorithm, int(budget)))
+    res = minimize(
+        prob.cost_of_coordinates,
+        prob.lower,
+        prob.upper,
+        algorithm=algorithm,
+        max_evaluations=int(budget),
+        seed=int(seed),
+        options=_algorithm_options(algorithm, int(budget)),
+    )
     gains = prob.to_gains(res.x_best)
     cost1 = prob.cost(gains)
     if cost1 > cost0:  # the optimiser never saw the start point; keep the better one honestly
         gains, cost1 = untuned, cost0
     return TuningRecord(
-        controller=controller, algorithm=algorithm, param_names=prob.param_names,
-        untuned=tuple(float(v) for v in untuned), tuned=tuple(float(v) for v in gains),
-        cost_untuned=float(cost0), cost_tuned=float(cost1), seed=int(seed), budget=int(budget),
-        evaluations=int(res.evaluations), seconds=time.perf_counter() - start,
+        controller=controller,
+        algorithm=algorithm,
+        param_names=prob.param_names,
+        untuned=tuple(float(v) for v in untuned),
+        tuned=tuple(float(v) for v in gains),
+        cost_untuned=float(cost0),
+        cost_tuned=float(cost1),
+        seed=int(seed),
+        budget=int(budget),
+        evaluations=int(res.evaluations),
+        seconds=time.perf_counter() - start,
         date=_dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         scenario=asdict(prob.scenario),
-        bounds={s[0]: [s[1], s[2], "log" if s[3] else "linear"] for s in SEARCH_SPACES[controller]})
+        bounds={s[0]: [s[1], s[2], "log" if s[3] else "linear"] for s in SEARCH_SPACES[controller]},
+    )
 
 
-def tune_all(budget: int = 300, seed: int = 0, out: str | Path | None = None,
-             controllers: tuple[str, ...] = BASELINE_NAMES, progress=None) -> dict[str, Any]:
+def tune_all(
+    budget: int = 300,
+    seed: int = 0,
+    out: str | Path | None = None,
+    controllers: tuple[str, ...] = BASELINE_NAMES,
+    progress=None,
+) -> dict[str, Any]:
     """Tune every baseline (baseline i of BASELINE_NAMES uses seed ``seed + i``) and write the JSON file to *out* (None: don't)."""
     records = {}
     for name in controllers:
@@ -299,8 +336,12 @@ def tune_all(budget: int = 300, seed: int = 0, out: str | Path | None = None,
         records[name] = rec.to_dict()
         if progress is not None:
             progress(rec)
-    data = {"format": "dmeda-tuned-gains", "version": 1,
-            "generator": "python -m dmeda_ctrl.bench.tuning", "controllers": records}
+    data = {
+        "format": "dmeda-tuned-gains",
+        "version": 1,
+        "generator": "python -m dmeda_ctrl.bench.tuning",
+        "controllers": records,
+    }
     if out is not None:
         atomic_write_text(out, json.dumps(data, indent=2) + "\n")
     return data
@@ -311,16 +352,23 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m dmeda_ctrl.bench.tuning", description=__doc__.split("\n")[0])
     ap.add_argument("--budget", type=int, default=300, help="cost evaluations per controller (default 300)")
     ap.add_argument("--seed", type=int, default=0, help="master seed (controller i uses seed + i)")
-    ap.add_argument("--out", required=True,
-                    help="output JSON (to update the shipped gains, pass models/data/tuned_gains.json "
-                         "of a source checkout)")
-    ap.add_argument("--controller", action="append", choices=BASELINE_NAMES,
-                    help="tune only this baseline (repeatable)")
+    ap.add_argument(
+        "--out",
+        required=True,
+        help="output JSON (to update the shipped gains, pass models/data/tuned_gains.json "
+        "of a source checkout)",
+    )
+    ap.add_argument(
+        "--controller", action="append", choices=BASELINE_NAMES, help="tune only this baseline (repeatable)"
+    )
     args = ap.parse_args(argv)
 
     def report(rec: TuningRecord) -> None:
-        print(f"{rec.controller}: {rec.algorithm} cost {rec.cost_untuned:.4g} -> {rec.cost_tuned:.4g} "
-              f"({rec.evaluations} evaluations, {rec.seconds:.1f} s)", file=sys.stderr)
+        print(
+            f"{rec.controller}: {rec.algorithm} cost {rec.cost_untuned:.4g} -> {rec.cost_tuned:.4g} "
+            f"({rec.evaluations} evaluations, {rec.seconds:.1f} s)",
+            file=sys.stderr,
+        )
 
     controllers = tuple(args.controller) if args.controller else BASELINE_NAMES
     if args.controller and Path(args.out).is_file():

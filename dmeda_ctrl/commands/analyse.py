@@ -19,10 +19,15 @@ HELP = "linear analysis: ESO gain study, kinematic error model, velocity-loop ma
 
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    parser.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
-                        help="show tracebacks")
-    parser.add_argument("--config", metavar="FILE", default=argparse.SUPPRESS,
-                        help="TOML configuration file (sections robot, kinematic, dynamic, eso)")
+    parser.add_argument(
+        "-v", "--verbose", action="store_true", default=argparse.SUPPRESS, help="show tracebacks"
+    )
+    parser.add_argument(
+        "--config",
+        metavar="FILE",
+        default=argparse.SUPPRESS,
+        help="TOML configuration file (sections robot, kinematic, dynamic, eso)",
+    )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -31,27 +36,45 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="analysis", metavar="ANALYSIS", parser_class=ArgumentParser)
     sub.required = True
 
-    p = sub.add_parser("observer", help="ESO gains: poles, disturbance bandwidth, noise gains, square-wave error",
-                       description="Analyse one ESO gain choice (default: the configuration's) or sweep the "
-                                   "bandwidth parameterisation beta1 = 2 w, beta2 = w^2.")
+    p = sub.add_parser(
+        "observer",
+        help="ESO gains: poles, disturbance bandwidth, noise gains, square-wave error",
+        description="Analyse one ESO gain choice (default: the configuration's) or sweep the "
+        "bandwidth parameterisation beta1 = 2 w, beta2 = w^2.",
+    )
     p.add_argument("--beta1", type=float, help="velocity-estimate gain beta1 [1/s]")
     p.add_argument("--beta2", type=float, help="disturbance-estimate gain beta2 [1/s^2]")
-    p.add_argument("--bandwidth", type=float, help="observer bandwidth w_o [rad/s] (beta1 = 2 w_o, beta2 = w_o^2)")
+    p.add_argument(
+        "--bandwidth", type=float, help="observer bandwidth w_o [rad/s] (beta1 = 2 w_o, beta2 = w_o^2)"
+    )
     p.add_argument("--alpha", type=float, default=None, help="fal exponent in (0, 1] (1 = linear ESO)")
     p.add_argument("--delta", type=float, default=None, help="fal linear-zone half width > 0")
-    p.add_argument("--sample-time", type=float, default=None,
-                   help="also check the forward-Euler discretisation with this step [s]")
-    p.add_argument("--sweep-bandwidth", metavar="LO:HI:N",
-                   help="sweep N log-spaced bandwidths from LO to HI instead of one gain choice")
-    p.add_argument("--simulate", action="store_true",
-                   help="also run the nonlinear square-wave scenario (300 s closed-loop simulation)")
+    p.add_argument(
+        "--sample-time",
+        type=float,
+        default=None,
+        help="also check the forward-Euler discretisation with this step [s]",
+    )
+    p.add_argument(
+        "--sweep-bandwidth",
+        metavar="LO:HI:N",
+        help="sweep N log-spaced bandwidths from LO to HI instead of one gain choice",
+    )
+    p.add_argument(
+        "--simulate",
+        action="store_true",
+        help="also run the nonlinear square-wave scenario (300 s closed-loop simulation)",
+    )
     p.add_argument("--duration", type=float, default=300.0, help="square-wave simulation length [s]")
     _common(p)
     p.set_defaults(_analysis=_observer)
 
-    p = sub.add_parser("kinematic", help="straight-line / circle kinematic error model: poles, damping",
-                       description="Linearise the Kanayama law + unicycle in error coordinates at constant "
-                                   "reference velocities (omega-ref 0: straight line).")
+    p = sub.add_parser(
+        "kinematic",
+        help="straight-line / circle kinematic error model: poles, damping",
+        description="Linearise the Kanayama law + unicycle in error coordinates at constant "
+        "reference velocities (omega-ref 0: straight line).",
+    )
     p.add_argument("--v-ref", type=float, default=0.5, help="reference speed v_r [m/s] (default 0.5)")
     p.add_argument("--omega-ref", type=float, default=0.0, help="reference yaw rate w_r [rad/s] (default 0)")
     p.add_argument("--kx", type=float, default=None, help="longitudinal gain k_x")
@@ -60,18 +83,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _common(p)
     p.set_defaults(_analysis=_kinematic)
 
-    p = sub.add_parser("loop", help="velocity loops broken at the plant input: margins, Ms, Mt, bandwidths",
-                       description="Loop-at-a-time analysis of the DME-DA velocity loops on the straight line.")
+    p = sub.add_parser(
+        "loop",
+        help="velocity loops broken at the plant input: margins, Ms, Mt, bandwidths",
+        description="Loop-at-a-time analysis of the DME-DA velocity loops on the straight line.",
+    )
     p.add_argument("--v-ref", type=float, default=0.5, help="reference speed v_r [m/s] (default 0.5)")
     p.add_argument("--omega-ref", type=float, default=0.0, help="reference yaw rate [rad/s] (default 0)")
-    p.add_argument("--eso", choices=("paper", "recommended", "config"), default="config",
-                   help="observer gains (default: the configuration's)")
+    p.add_argument(
+        "--eso",
+        choices=("paper", "recommended", "config"),
+        default="config",
+        help="observer gains (default: the configuration's)",
+    )
     p.add_argument("--eso-beta1", type=float, help="explicit beta1 (with --eso-beta2)")
     p.add_argument("--eso-beta2", type=float, help="explicit beta2 (with --eso-beta1)")
     p.add_argument("--eso-bandwidth", type=float, help="explicit observer bandwidth w_o [rad/s]")
-    p.add_argument("--coordinates", choices=("acceleration", "torque"), default="acceleration",
-                   help="cut at the decoupled control accelerations (default) or at the wheel torques")
-    p.add_argument("--outer-loop", action="store_true", help="keep the kinematic loop closed (full tracking loop)")
+    p.add_argument(
+        "--coordinates",
+        choices=("acceleration", "torque"),
+        default="acceleration",
+        help="cut at the decoupled control accelerations (default) or at the wheel torques",
+    )
+    p.add_argument(
+        "--outer-loop", action="store_true", help="keep the kinematic loop closed (full tracking loop)"
+    )
     _common(p)
     p.set_defaults(_analysis=_loop)
 
@@ -89,18 +125,22 @@ def _observer_gains(args: argparse.Namespace, config: Any):
 
 def _observer_text(d: dict[str, Any]) -> str:
     poles = ", ".join(f"{re:.6g}{im:+.6g}j" if im else f"{re:.6g}" for re, im in d["poles"])
-    lines = [f"ESO beta1={d['beta1']:g} beta2={d['beta2']:g} alpha={d['alpha']:g} delta={d['delta']:g}"
-             f" (linear-zone beta2={d['linear_zone_beta2']:.6g})",
-             f"poles: {poles}  ->  {'stable' if d['stable'] else 'UNSTABLE'}",
-             f"damping {d['damping']:.4g}, slowest time constant {d['slowest_time_constant_s']:.4g} s, "
-             f"2% settling {d['settling_time_2pct_s']:.4g} s",
-             f"disturbance bandwidth {d['disturbance_bandwidth_rad_s']:.6g} rad/s "
-             f"(closed form {d['disturbance_bandwidth_analytic_rad_s']:.6g})",
-             f"noise gain y->z2: peak {d['noise_gain_peak']:.4g} 1/s at {d['noise_gain_peak_frequency_rad_s']:.4g} rad/s,"
-             f" H2 {d['noise_gain_h2']:.4g}",
-             f"square-wave error outside 2 s windows (linear): {d['square_wave_error_max_linear']:.4g} m/s^2"]
+    lines = [
+        f"ESO beta1={d['beta1']:g} beta2={d['beta2']:g} alpha={d['alpha']:g} delta={d['delta']:g}"
+        f" (linear-zone beta2={d['linear_zone_beta2']:.6g})",
+        f"poles: {poles}  ->  {'stable' if d['stable'] else 'UNSTABLE'}",
+        f"damping {d['damping']:.4g}, slowest time constant {d['slowest_time_constant_s']:.4g} s, "
+        f"2% settling {d['settling_time_2pct_s']:.4g} s",
+        f"disturbance bandwidth {d['disturbance_bandwidth_rad_s']:.6g} rad/s "
+        f"(closed form {d['disturbance_bandwidth_analytic_rad_s']:.6g})",
+        f"noise gain y->z2: peak {d['noise_gain_peak']:.4g} 1/s at {d['noise_gain_peak_frequency_rad_s']:.4g} rad/s,"
+        f" H2 {d['noise_gain_h2']:.4g}",
+        f"square-wave error outside 2 s windows (linear): {d['square_wave_error_max_linear']:.4g} m/s^2",
+    ]
     if d.get("square_wave_error_max_simulated") is not None:
-        lines.append(f"square-wave error outside 2 s windows (simulation): {d['square_wave_error_max_simulated']:.4g} m/s^2")
+        lines.append(
+            f"square-wave error outside 2 s windows (simulation): {d['square_wave_error_max_simulated']:.4g} m/s^2"
+        )
     lines.extend(f"note: {n}" for n in d.get("notes", []))
     return "\n".join(lines)
 
@@ -115,17 +155,22 @@ def _observer(args: argparse.Namespace, config: Any) -> None:
 
             raise AnalysisError("--sweep-bandwidth cannot be combined with --beta1/--beta2/--bandwidth")
         values = parse_sweep_range(args.sweep_bandwidth)
-        sweep = observer_sweep(values, alpha=config.eso.alpha if args.alpha is None else args.alpha,
-                               delta=config.eso.delta if args.delta is None else args.delta,
-                               sample_time=args.sample_time)
+        sweep = observer_sweep(
+            values,
+            alpha=config.eso.alpha if args.alpha is None else args.alpha,
+            delta=config.eso.delta if args.delta is None else args.delta,
+            sample_time=args.sample_time,
+        )
         payload = {"sweep": [a.to_dict() for a in sweep.analyses], "bandwidths_rad_s": values}
 
         def text() -> str:
             rows = ["w_o [rad/s]  w_b [rad/s]  noise peak  noise H2  sq.err [m/s^2]  stable"]
             for w, a in zip(values, sweep.analyses):
                 d = a.to_dict()
-                rows.append(f"{w:11.4g}  {d['disturbance_bandwidth_rad_s']:11.4g}  {d['noise_gain_peak']:10.4g}  "
-                            f"{d['noise_gain_h2']:8.4g}  {d['square_wave_error_max_linear']:14.4g}  {d['stable']}")
+                rows.append(
+                    f"{w:11.4g}  {d['disturbance_bandwidth_rad_s']:11.4g}  {d['noise_gain_peak']:10.4g}  "
+                    f"{d['noise_gain_h2']:8.4g}  {d['square_wave_error_max_linear']:14.4g}  {d['stable']}"
+                )
             return "\n".join(rows)
 
         emit(args, payload, text)
@@ -152,22 +197,38 @@ def _kinematic(args: argparse.Namespace, config: Any) -> None:
     from ..cli import emit
 
     k = config.kinematic
-    gains = dataclasses.replace(k, **{n: getattr(args, n) for n in ("kx", "ky", "ktheta")
-                                      if getattr(args, n) is not None})
+    gains = dataclasses.replace(
+        k, **{n: getattr(args, n) for n in ("kx", "ky", "ktheta") if getattr(args, n) is not None}
+    )
     lin = kinematic_error_model(gains, args.v_ref, args.omega_ref)
     st = stability(lin)
     payload = st.to_dict()
-    payload.update({"v_ref": args.v_ref, "omega_ref": args.omega_ref, "kx": gains.kx, "ky": gains.ky,
-                    "ktheta": gains.ktheta, "A": lin.A, "states": list(lin.state_names)})
+    payload.update(
+        {
+            "v_ref": args.v_ref,
+            "omega_ref": args.omega_ref,
+            "kx": gains.kx,
+            "ky": gains.ky,
+            "ktheta": gains.ktheta,
+            "A": lin.A,
+            "states": list(lin.state_names),
+        }
+    )
     if args.omega_ref == 0.0:
         cf = straight_line_kinematic_poles(gains, args.v_ref)
         payload["closed_form_poles"] = [[float(p.real), float(p.imag)] for p in cf]
     poles = ", ".join(f"{p.real:.6g}{p.imag:+.6g}j" if p.imag else f"{p.real:.6g}" for p in st.eigenvalues)
-    emit(args, payload, lambda: (f"kinematic loop at v_r={args.v_ref:g} m/s, omega_r={args.omega_ref:g} rad/s "
-                                 f"(kx={gains.kx:g}, ky={gains.ky:g}, ktheta={gains.ktheta:g})\n"
-                                 f"poles: {poles}\nverdict: {st.verdict}; min damping {st.min_damping:.4g}; "
-                                 f"2% settling {st.settling_time_2pct:.4g} s"
-                                 + ("" if np.isfinite(st.settling_time_2pct) else " (not settling)")))
+    emit(
+        args,
+        payload,
+        lambda: (
+            f"kinematic loop at v_r={args.v_ref:g} m/s, omega_r={args.omega_ref:g} rad/s "
+            f"(kx={gains.kx:g}, ky={gains.ky:g}, ktheta={gains.ktheta:g})\n"
+            f"poles: {poles}\nverdict: {st.verdict}; min damping {st.min_damping:.4g}; "
+            f"2% settling {st.settling_time_2pct:.4g} s"
+            + ("" if np.isfinite(st.settling_time_2pct) else " (not settling)")
+        ),
+    )
 
 
 def _loop(args: argparse.Namespace, config: Any) -> None:
@@ -180,22 +241,35 @@ def _loop(args: argparse.Namespace, config: Any) -> None:
         gains = eso_gains(args.eso_beta1, args.eso_beta2, bandwidth=args.eso_bandwidth)
     else:
         gains = eso_choice(args.eso, config)
-    res = loop_analysis(config, v_ref=args.v_ref, omega_ref=args.omega_ref, eso=gains,
-                        outer_loop=args.outer_loop, coordinates=args.coordinates)
+    res = loop_analysis(
+        config,
+        v_ref=args.v_ref,
+        omega_ref=args.omega_ref,
+        eso=gains,
+        outer_loop=args.outer_loop,
+        coordinates=args.coordinates,
+    )
     payload = res.to_dict()
 
     def text() -> str:
-        rows = [f"closed loop: {res.closed_loop.verdict}; ESO beta1={gains.beta1:g} beta2={gains.beta2:g}; "
-                f"cut at {res.coordinates}{' (kinematic loop closed)' if res.outer_loop else ''}",
-                "channel   GM        PM [deg]  w_gc [rad/s]  delay margin [ms]  Ms      Mt      BW(T) [rad/s]"]
+        rows = [
+            f"closed loop: {res.closed_loop.verdict}; ESO beta1={gains.beta1:g} beta2={gains.beta2:g}; "
+            f"cut at {res.coordinates}{' (kinematic loop closed)' if res.outer_loop else ''}",
+            "channel   GM        PM [deg]  w_gc [rad/s]  delay margin [ms]  Ms      Mt      BW(T) [rad/s]",
+        ]
         for c in res.channels:
             d = c.to_dict()
-            rows.append(f"{c.channel:8s}  {d['gain_margin']:<8.4g}  {d['phase_margin_deg']:<8.4g}  "
-                        f"{d['gain_crossover_rad_s']:<12.4g}  {d['delay_margin_s'] * 1e3:<17.4g}  {d['Ms']:<6.4g}  "
-                        f"{d['Mt']:<6.4g}  {d['bandwidth_rad_s']:.4g}")
-        rows.extend(f"note: L_{c.channel} has {c.open_loop_rhp_poles} open-loop RHP pole(s): the closed loop "
-                    f"needs that many counter-clockwise encirclements of -1; read PM/GM with the Nyquist plot"
-                    for c in res.channels if c.open_loop_rhp_poles)
+            rows.append(
+                f"{c.channel:8s}  {d['gain_margin']:<8.4g}  {d['phase_margin_deg']:<8.4g}  "
+                f"{d['gain_crossover_rad_s']:<12.4g}  {d['delay_margin_s'] * 1e3:<17.4g}  {d['Ms']:<6.4g}  "
+                f"{d['Mt']:<6.4g}  {d['bandwidth_rad_s']:.4g}"
+            )
+        rows.extend(
+            f"note: L_{c.channel} has {c.open_loop_rhp_poles} open-loop RHP pole(s): the closed loop "
+            f"needs that many counter-clockwise encirclements of -1; read PM/GM with the Nyquist plot"
+            for c in res.channels
+            if c.open_loop_rhp_poles
+        )
         rows.extend(f"note: {n}" for n in res.notes)
         return "\n".join(rows)
 

@@ -26,19 +26,35 @@ __all__ = ["HELP", "CHOICES", "add_arguments", "run"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``dmeda bench``."""
-    parser.add_argument("experiments", nargs="+", choices=CHOICES, metavar="EXPERIMENT",
-                        help=f"one or more of {', '.join(CHOICES)}")
+    parser.add_argument(
+        "experiments",
+        nargs="+",
+        choices=CHOICES,
+        metavar="EXPERIMENT",
+        help=f"one or more of {', '.join(CHOICES)}",
+    )
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced atomically)")
     parser.add_argument("--quick", action="store_true", help="tiny budgets (smoke test of every experiment)")
-    parser.add_argument("--runs", type=int, default=None, metavar="N",
-                        help="repeats per experiment (default: the paper's 20; quick: 3)")
+    parser.add_argument(
+        "--runs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="repeats per experiment (default: the paper's 20; quick: 3)",
+    )
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="master seed (default 0)")
-    parser.add_argument("--workers", type=int, default=2, metavar="N",
-                        help="local worker processes (default 2; 1 = serial)")
-    parser.add_argument("--executor", choices=("process", "dask"), default="process",
-                        help="process: local pool (default); dask: a dask.distributed cluster")
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="dask scheduler address (with --executor dask)")
+    parser.add_argument(
+        "--workers", type=int, default=2, metavar="N", help="local worker processes (default 2; 1 = serial)"
+    )
+    parser.add_argument(
+        "--executor",
+        choices=("process", "dask"),
+        default="process",
+        help="process: local pool (default); dask: a dask.distributed cluster",
+    )
+    parser.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS", help="dask scheduler address (with --executor dask)"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -58,8 +74,10 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import ConfigError
 
     if getattr(args, "config", None):
-        raise ConfigError("dmeda bench reproduces the paper with the default configuration; "
-                          "--config is not supported here (use dmeda track/report for other settings)")
+        raise ConfigError(
+            "dmeda bench reproduces the paper with the default configuration; "
+            "--config is not supported here (use dmeda track/report for other settings)"
+        )
     if args.seed < 0:
         raise ConfigError(f"--seed must be >= 0, got {args.seed}")
     if args.runs is not None and args.runs < 2:
@@ -77,7 +95,14 @@ def run(args: argparse.Namespace) -> int:
             print(f"[dmeda bench] {name} ...", file=sys.stderr, flush=True)
 
     with Executor(args.executor, args.workers, args.scheduler, progress=show) as ex:
-        result = run_bench(args.experiments, args.out, quick=args.quick, runs=args.runs, seed=args.seed,
-                           executor=ex, progress=progress)
+        result = run_bench(
+            args.experiments,
+            args.out,
+            quick=args.quick,
+            runs=args.runs,
+            seed=args.seed,
+            executor=ex,
+            progress=progress,
+        )
     emit(args, result.to_dict(), lambda: _text(result))
     return 0

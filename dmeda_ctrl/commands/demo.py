@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import config_from_args
 from ..cli import emit
+from . import config_from_args
 
 HELP = "run the whole pipeline end to end and write its results into a folder"
 
@@ -16,8 +16,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced atomically)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--quick", action="store_true", help="small budgets for a fast run")
-    parser.add_argument("--stages", metavar="LIST", default=None,
-                        help="comma-separated subset of stages to run")
+    parser.add_argument(
+        "--stages", metavar="LIST", default=None, help="comma-separated subset of stages to run"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -32,8 +33,14 @@ def run(args: argparse.Namespace) -> None:
         if not quiet:
             sys.stderr.write(f"dmeda demo: stage {name} ...\n")
 
-    result = run_demo(args.out, seed=args.seed, quick=args.quick, config=config_from_args(args),
-                      stages=stages, progress=progress)
+    result = run_demo(
+        args.out,
+        seed=args.seed,
+        quick=args.quick,
+        config=config_from_args(args),
+        stages=stages,
+        progress=progress,
+    )
 
     def text() -> str:
         lines = [f"demo finished in {result.seconds:.1f} s; results in {result.out}"]

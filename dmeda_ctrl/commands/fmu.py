@@ -37,11 +37,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     p = sub.add_parser("export", parents=[common], help="write a validated FMU (atomically)")
     p.add_argument("--kind", choices=("plant", "closed-loop"), default="plant")
-    p.add_argument("--fmi", type=int, choices=(3, 2), default=3,
-                   help="3: FMI 3.0 Model Exchange (default); 2: FMI 2.0 Co-Simulation")
-    p.add_argument("--reference", default="circle", help="line, circle or a reference JSON file (closed loop)")
-    p.add_argument("--disturbance", choices=("constant", "none", "square"), default="constant",
-                   help="plant disturbance inside the closed-loop FMU")
+    p.add_argument(
+        "--fmi",
+        type=int,
+        choices=(3, 2),
+        default=3,
+        help="3: FMI 3.0 Model Exchange (default); 2: FMI 2.0 Co-Simulation",
+    )
+    p.add_argument(
+        "--reference", default="circle", help="line, circle or a reference JSON file (closed loop)"
+    )
+    p.add_argument(
+        "--disturbance",
+        choices=("constant", "none", "square"),
+        default="constant",
+        help="plant disturbance inside the closed-loop FMU",
+    )
     p.add_argument("--fixed-step", type=float, default=1e-3, help="internal RK4 step of CS FMUs [s]")
     p.add_argument("--out", required=True, metavar="FILE.fmu")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -68,9 +79,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--disturbance", choices=("constant", "none", "square"), default="constant")
     p.add_argument("--coupling", choices=("zoh", "stage"), default="zoh")
     p.add_argument("--interface", choices=("auto", "ME", "CS"), default="auto")
-    p.add_argument("--map", action="append", metavar="NAME=FMUNAME",
-                   help="map a canonical name (x, tau_r, mass, ...) to the FMU's (repeatable)")
-    p.add_argument("--compare", action="store_true", help="also run the native simulation and report the difference")
+    p.add_argument(
+        "--map",
+        action="append",
+        metavar="NAME=FMUNAME",
+        help="map a canonical name (x, tau_r, mass, ...) to the FMU's (repeatable)",
+    )
+    p.add_argument(
+        "--compare", action="store_true", help="also run the native simulation and report the difference"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -80,11 +97,21 @@ def _export(args, config) -> int:
     if args.kind == "plant":
         res = export_plant_fmu(args.out, config.robot, fmi=args.fmi, fixed_step=args.fixed_step)
     else:
-        res = export_closed_loop_fmu(args.out, reference=args.reference, config=config, fmi=args.fmi,
-                                     disturbance=args.disturbance, fixed_step=args.fixed_step)
+        res = export_closed_loop_fmu(
+            args.out,
+            reference=args.reference,
+            config=config,
+            fmi=args.fmi,
+            disturbance=args.disturbance,
+            fixed_step=args.fixed_step,
+        )
     d = res.to_dict()
-    emit(args, d, f"wrote {d['path']} ({d['kind']}, FMI {'3.0 ME' if res.fmi == 3 else '2.0 CS'}, "
-                  f"{len(d['variables'])} variables); validate_fmu: no problems")
+    emit(
+        args,
+        d,
+        f"wrote {d['path']} ({d['kind']}, FMI {'3.0 ME' if res.fmi == 3 else '2.0 CS'}, "
+        f"{len(d['variables'])} variables); validate_fmu: no problems",
+    )
     return 0
 
 
@@ -94,8 +121,10 @@ def _validate(args) -> int:
     info = inspect_fmu(args.fmu)
 
     def text():
-        lines = [f"{info['path']}: FMI {info['fmi_version']} {', '.join(info['interfaces'])}; "
-                 f"platforms {', '.join(info['platforms']) or 'none'}"]
+        lines = [
+            f"{info['path']}: FMI {info['fmi_version']} {', '.join(info['interfaces'])}; "
+            f"platforms {', '.join(info['platforms']) or 'none'}"
+        ]
         lines += [f"problem: {p}" for p in info["problems"]] or ["valid: no problems"]
         return "\n".join(lines)
 
@@ -109,20 +138,44 @@ def _simulate(args) -> int:
     from ..fmu.simulate import simulate_with_fmpy
 
     starts = {k: float(v) for k, v in _pairs(args.set, "--set").items()} if args.set else {}
-    res = simulate_with_fmpy(args.fmu, duration=args.duration, step=args.step, solver=args.solver,
-                             tolerance=args.tolerance, start_values=starts)
+    res = simulate_with_fmpy(
+        args.fmu,
+        duration=args.duration,
+        step=args.step,
+        solver=args.solver,
+        tolerance=args.tolerance,
+        start_values=starts,
+    )
     if args.csv:
         from ..io import atomic_path
 
         names = res.dtype.names
         with atomic_path(args.csv) as tmp:
-            np.savetxt(tmp, np.column_stack([res[n] for n in names]), delimiter=",",
-                       header=",".join(names), comments="", fmt="%.12g")
+            np.savetxt(
+                tmp,
+                np.column_stack([res[n] for n in names]),
+                delimiter=",",
+                header=",".join(names),
+                comments="",
+                fmt="%.12g",
+            )
     final = {n: float(res[n][-1]) for n in res.dtype.names}
-    payload = {"fmu": args.fmu, "samples": int(res.size), "t_start": float(res["time"][0]),
-               "t_end": float(res["time"][-1]), "final": final, "csv": args.csv}
-    emit(args, payload, lambda: "\n".join([f"{args.fmu}: {res.size} samples to t = {final['time']:g} s"]
-                                          + [f"  {k} = {v:.9g}" for k, v in final.items() if k != "time"]))
+    payload = {
+        "fmu": args.fmu,
+        "samples": int(res.size),
+        "t_start": float(res["time"][0]),
+        "t_end": float(res["time"][-1]),
+        "final": final,
+        "csv": args.csv,
+    }
+    emit(
+        args,
+        payload,
+        lambda: "\n".join(
+            [f"{args.fmu}: {res.size} samples to t = {final['time']:g} s"]
+            + [f"  {k} = {v:.9g}" for k, v in final.items() if k != "time"]
+        ),
+    )
     return 0
 
 
@@ -134,25 +187,41 @@ def _cosim(args, config) -> int:
 
     mapping = _pairs(args.map, "--map")
     loop = build_closed_loop(args.reference, config, args.disturbance)
-    res = cosimulate(args.fmu, loop, duration=args.duration, step=args.step, coupling=args.coupling,
-                     interface=args.interface, mapping=mapping)
+    res = cosimulate(
+        args.fmu,
+        loop,
+        duration=args.duration,
+        step=args.step,
+        coupling=args.coupling,
+        interface=args.interface,
+        mapping=mapping,
+    )
     payload = res.to_dict()
     if args.compare:
         from ..models.simulate import simulate
 
         nat = simulate(loop, res.t[-1] - res.t[0], args.step, method="rk4")
         n = min(nat.t.size, res.t.size)
-        payload["native_max_position_difference"] = float(np.max(np.hypot(
-            nat.states[:n, 0] - res.states[:n, 0], nat.states[:n, 1] - res.states[:n, 1])))
+        payload["native_max_position_difference"] = float(
+            np.max(np.hypot(nat.states[:n, 0] - res.states[:n, 0], nat.states[:n, 1] - res.states[:n, 1]))
+        )
         payload["native_position_error_max"] = nat.metrics.position_error_max
     m = res.metrics
-    emit(args, payload, lambda: (
-        f"{args.fmu}: co-simulated {res.meta['steps']} steps of h = {args.step:g} s "
-        f"({res.meta['interface']}, {res.meta['coupling']}), {res.meta['steps_per_second']:.0f} steps/s\n"
-        f"position_error_max = {m.position_error_max:.6g} m, "
-        f"steady_position_error_max = {m.steady_position_error_max:.6g} m"
-        + (f"\nmax position difference to native = {payload['native_max_position_difference']:.3g} m"
-           if args.compare else "")))
+    emit(
+        args,
+        payload,
+        lambda: (
+            f"{args.fmu}: co-simulated {res.meta['steps']} steps of h = {args.step:g} s "
+            f"({res.meta['interface']}, {res.meta['coupling']}), {res.meta['steps_per_second']:.0f} steps/s\n"
+            f"position_error_max = {m.position_error_max:.6g} m, "
+            f"steady_position_error_max = {m.steady_position_error_max:.6g} m"
+            + (
+                f"\nmax position difference to native = {payload['native_max_position_difference']:.3g} m"
+                if args.compare
+                else ""
+            )
+        ),
+    )
     return 0
 
 

@@ -19,24 +19,35 @@ __all__ = ["HELP", "add_arguments", "run"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``dmeda optimize``."""
-    parser.add_argument("function", metavar="FUNCTION",
-                        help="schwefel12, quartic, bent_cigar, discus, sphere, rastrigin, rosenbrock, ackley")
+    parser.add_argument(
+        "function",
+        metavar="FUNCTION",
+        help="schwefel12, quartic, bent_cigar, discus, sphere, rastrigin, rosenbrock, ackley",
+    )
     parser.add_argument("--dim", type=int, default=30, help="dimension D (default 30)")
     parser.add_argument("--iterations", type=int, default=500, help="iterations N (default 500)")
-    parser.add_argument("--ants", type=int, default=50,
-                        help="ants / individuals per iteration M (default 50); budget = N x M evaluations")
-    parser.add_argument("--algorithm", default="de-mmaco", metavar="NAME",
-                        help=f"one of {', '.join(ALGORITHM_CHOICES)} (default de-mmaco)")
+    parser.add_argument(
+        "--ants",
+        type=int,
+        default=50,
+        help="ants / individuals per iteration M (default 50); budget = N x M evaluations",
+    )
+    parser.add_argument(
+        "--algorithm",
+        default="de-mmaco",
+        metavar="NAME",
+        help=f"one of {', '.join(ALGORITHM_CHOICES)} (default de-mmaco)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
 def run(args: argparse.Namespace) -> int:
     """Run one optimisation and report it."""
-    from ..errors import ConfigError
-    from ..cli import emit
-    from ..optim import Termination, optimizer, problem
     from ..bench.continuous import protocol_options
+    from ..cli import emit
+    from ..errors import ConfigError
+    from ..optim import Termination, optimizer, problem
 
     for name in ("dim", "iterations", "ants"):
         value = getattr(args, name)
@@ -49,15 +60,28 @@ def run(args: argparse.Namespace) -> int:
     budget = args.iterations * args.ants
     res = opt.minimize(prob, Termination(max_evaluations=budget), seed=args.seed)
     d = res.to_dict()
-    payload = {"best": d["best"], "evaluations": d["evaluations"], "history": d["history"],
-               "x_best": d["x_best"], "algorithm": d["algorithm"], "time_s": d["time_s"],
-               "function": prob.name, "dim": prob.dim, "iterations": args.iterations, "ants": args.ants,
-               "budget": budget, "best_true": d["best_true"], "seed": args.seed}
+    payload = {
+        "best": d["best"],
+        "evaluations": d["evaluations"],
+        "history": d["history"],
+        "x_best": d["x_best"],
+        "algorithm": d["algorithm"],
+        "time_s": d["time_s"],
+        "function": prob.name,
+        "dim": prob.dim,
+        "iterations": args.iterations,
+        "ants": args.ants,
+        "budget": budget,
+        "best_true": d["best_true"],
+        "seed": args.seed,
+    }
 
     def text() -> str:
         noise = f" (noise-free {res.f_true:.6g})" if prob.noisy else ""
-        return (f"{res.algorithm} on {prob.name} (D={prob.dim}): best {res.f_best:.6g}{noise} "
-                f"after {res.evaluations} evaluations, {res.iterations} iterations, {res.time_s:.2f} s")
+        return (
+            f"{res.algorithm} on {prob.name} (D={prob.dim}): best {res.f_best:.6g}{noise} "
+            f"after {res.evaluations} evaluations, {res.iterations} iterations, {res.time_s:.2f} s"
+        )
 
     emit(args, payload, text)
     return 0

@@ -36,6 +36,7 @@ def _point(name: str):
 
     def parse(text: str):
         return parse_point(text, name)
+
     parse.__name__ = name
     return parse
 
@@ -54,23 +55,49 @@ def _option(text: str) -> tuple[str, object]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("map", metavar="MAP", help="map file: Moving AI .map, text grid, .npy (2-D/3-D) or PNG")
+    parser.add_argument(
+        "map", metavar="MAP", help="map file: Moving AI .map, text grid, .npy (2-D/3-D) or PNG"
+    )
     parser.add_argument("--start", type=_point("start"), help="start cell X,Y or X,Y,Z (x = column, y = row)")
     parser.add_argument("--goal", type=_point("goal"), help="goal cell X,Y or X,Y,Z")
-    parser.add_argument("--algorithm", "-a", choices=ALGORITHMS, default="de-mmaco", help="planner (default de-mmaco)")
-    parser.add_argument("--heuristic", choices=("local", "goal", "field"), default=None,
-                        help="ant heuristic: local (paper, 1/d), goal (octile), field (exact cost-to-go "
-                             "detour; default of de-mmaco/mmas; iaco defaults to goal)")
+    parser.add_argument(
+        "--algorithm", "-a", choices=ALGORITHMS, default="de-mmaco", help="planner (default de-mmaco)"
+    )
+    parser.add_argument(
+        "--heuristic",
+        choices=("local", "goal", "field"),
+        default=None,
+        help="ant heuristic: local (paper, 1/d), goal (octile), field (exact cost-to-go "
+        "detour; default of de-mmaco/mmas; iaco defaults to goal)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    parser.add_argument("--option", "-o", type=_option, action="append", default=[], metavar="KEY=VALUE",
-                        help="planner option (repeatable), e.g. -o n_ants=20")
+    parser.add_argument(
+        "--option",
+        "-o",
+        type=_option,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="planner option (repeatable), e.g. -o n_ants=20",
+    )
     parser.add_argument("--max-iterations", type=int, default=None, help="termination: iteration budget")
-    parser.add_argument("--inflate", type=float, default=0.0, metavar="R",
-                        help="grow obstacles by a robot radius R in cells (default 0)")
+    parser.add_argument(
+        "--inflate",
+        type=float,
+        default=0.0,
+        metavar="R",
+        help="grow obstacles by a robot radius R in cells (default 0)",
+    )
     parser.add_argument("--scen", metavar="FILE", help="Moving AI scenario file to run instead of one query")
-    parser.add_argument("--limit", type=int, default=None, metavar="N", help="only the first N scenario lines")
-    parser.add_argument("--trajectory", metavar="FILE.json", help="write the time-parameterised reference (2-D)")
-    parser.add_argument("--cell-size", type=float, default=0.5, help="cell edge in metres for --trajectory (0.5)")
+    parser.add_argument(
+        "--limit", type=int, default=None, metavar="N", help="only the first N scenario lines"
+    )
+    parser.add_argument(
+        "--trajectory", metavar="FILE.json", help="write the time-parameterised reference (2-D)"
+    )
+    parser.add_argument(
+        "--cell-size", type=float, default=0.5, help="cell edge in metres for --trajectory (0.5)"
+    )
     parser.add_argument("--v-max", type=float, default=0.5, help="speed limit m/s for --trajectory (0.5)")
     parser.add_argument("--a-max", type=float, default=0.5, help="acceleration limit m/s^2 (0.5)")
     parser.add_argument("--omega-max", type=float, default=1.0, help="turn-rate limit rad/s (1.0)")
@@ -94,8 +121,9 @@ def _planner(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..cli import emit
     from dmeda_ctrl.planners.mapio import load_map
+
+    from ..cli import emit
 
     if args.scen and (args.start or args.goal):
         raise ConfigError("give either --scen or --start/--goal, not both")
@@ -142,25 +170,44 @@ def _run_single(args, grid, algo, emit) -> int:
             raise ConfigError("no path found: cannot write --trajectory")
         from dmeda_ctrl.planners.trajectory import save_reference_json, trajectory_from_path
 
-        traj = trajectory_from_path(result.path, cell_size=args.cell_size, v_max=args.v_max,
-                                    a_max=args.a_max, omega_max=args.omega_max, grid=grid,
-                                    waypoints=result.smoothed_path,
-                                    meta={"map": grid.name, "algorithm": result.algorithm})
+        traj = trajectory_from_path(
+            result.path,
+            cell_size=args.cell_size,
+            v_max=args.v_max,
+            a_max=args.a_max,
+            omega_max=args.omega_max,
+            grid=grid,
+            waypoints=result.smoothed_path,
+            meta={"map": grid.name, "algorithm": result.algorithm},
+        )
         save_reference_json(traj, args.trajectory)
-        payload["trajectory"] = {"file": args.trajectory, "duration": traj.duration, "length_m": traj.length,
-                                 "collision_free": traj.collision_free}
+        payload["trajectory"] = {
+            "file": args.trajectory,
+            "duration": traj.duration,
+            "length_m": traj.length,
+            "collision_free": traj.collision_free,
+        }
     if args.plot:
         from dmeda_ctrl.planners.plot import plot_paths, save_figure
 
-        fig = plot_paths(grid, {result.algorithm: result} if result.found else {}, problem.start, problem.goal,
-                         title=f"{grid.name}: {result.algorithm}", smoothed=True)
+        fig = plot_paths(
+            grid,
+            {result.algorithm: result} if result.found else {},
+            problem.start,
+            problem.goal,
+            title=f"{grid.name}: {result.algorithm}",
+            smoothed=True,
+        )
         save_figure(fig, args.plot)
         payload["plot"] = args.plot
 
     def text() -> str:
         if not result.found:
             return f"no path from {problem.start} to {problem.goal} ({result.algorithm}, {result.time_ms:.1f} ms)"
-        return (f"{result.algorithm} ({result.heuristic}): length {result.length:.6g}, smoothed "
-                f"{result.smoothed_length:.6g}, {len(result.path)} cells, {result.time_ms:.1f} ms")
+        return (
+            f"{result.algorithm} ({result.heuristic}): length {result.length:.6g}, smoothed "
+            f"{result.smoothed_length:.6g}, {len(result.path)} cells, {result.time_ms:.1f} ms"
+        )
+
     emit(args, payload, text)
     return 0

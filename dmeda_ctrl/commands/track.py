@@ -23,36 +23,90 @@ _DEFAULT_DURATION = 30.0
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``dmeda track`` (DESIGN.md §9)."""
-    parser.add_argument("--reference", default="circle", metavar="line|circle|PATH.json",
-                        help="reference trajectory (default: circle)")
-    parser.add_argument("--controller", default="dme-da", metavar="NAME",
-                        help="velocity controller: dme-da (default), pso-ga-pid, aco-nn, ga-smc")
-    parser.add_argument("--duration", type=float, default=None, metavar="T",
-                        help=f"simulated time [s] (default: a file reference's duration, else {_DEFAULT_DURATION:g})")
-    parser.add_argument("--disturbance", default="constant", choices=("none", "constant", "square"),
-                        help="none, the paper's constant disturbance (default), or constant + the "
-                             "±10 m/s² / 100 s square wave on the v channel")
-    parser.add_argument("--noise", type=float, default=0.0, metavar="FRACTION",
-                        help="multiplicative uniform noise on the measured velocities (e.g. 0.2)")
-    parser.add_argument("--delay", type=float, default=0.0, metavar="SECONDS",
-                        help="actuation delay [s] (exact shift register with --method rk4)")
-    parser.add_argument("--delay-signal", choices=("torque", "command"), default="torque",
-                        help="what --delay acts on: the wheel torques (default) or the kinematic "
-                             "velocity command on its way to the velocity controller")
-    parser.add_argument("--torque-limit", type=float, default=None, metavar="NM",
-                        help="wheel torque saturation [N·m] (default: none)")
+    parser.add_argument(
+        "--reference",
+        default="circle",
+        metavar="line|circle|PATH.json",
+        help="reference trajectory (default: circle)",
+    )
+    parser.add_argument(
+        "--controller",
+        default="dme-da",
+        metavar="NAME",
+        help="velocity controller: dme-da (default), pso-ga-pid, aco-nn, ga-smc",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="T",
+        help=f"simulated time [s] (default: a file reference's duration, else {_DEFAULT_DURATION:g})",
+    )
+    parser.add_argument(
+        "--disturbance",
+        default="constant",
+        choices=("none", "constant", "square"),
+        help="none, the paper's constant disturbance (default), or constant + the "
+        "±10 m/s² / 100 s square wave on the v channel",
+    )
+    parser.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        metavar="FRACTION",
+        help="multiplicative uniform noise on the measured velocities (e.g. 0.2)",
+    )
+    parser.add_argument(
+        "--delay",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="actuation delay [s] (exact shift register with --method rk4)",
+    )
+    parser.add_argument(
+        "--delay-signal",
+        choices=("torque", "command"),
+        default="torque",
+        help="what --delay acts on: the wheel torques (default) or the kinematic "
+        "velocity command on its way to the velocity controller",
+    )
+    parser.add_argument(
+        "--torque-limit",
+        type=float,
+        default=None,
+        metavar="NM",
+        help="wheel torque saturation [N·m] (default: none)",
+    )
     parser.add_argument("--eso-beta1", type=float, default=None, metavar="B1", help="ESO gain β1")
     parser.add_argument("--eso-beta2", type=float, default=None, metavar="B2", help="ESO gain β2")
-    parser.add_argument("--eso-bandwidth", type=float, default=None, metavar="W",
-                        help="ESO bandwidth ω_o [rad/s]: β1 = 2ω_o, β2 = ω_o²")
+    parser.add_argument(
+        "--eso-bandwidth",
+        type=float,
+        default=None,
+        metavar="W",
+        help="ESO bandwidth ω_o [rad/s]: β1 = 2ω_o, β2 = ω_o²",
+    )
     parser.add_argument("--no-eso", action="store_true", help="disable the ESO compensation")
-    parser.add_argument("--initial-offset", type=float, default=0.0, metavar="METRES",
-                        help="initial lateral offset from the reference, positive to the left")
-    parser.add_argument("--dt", type=float, default=1e-3, help="fixed step / output interval [s] (default 1e-3)")
-    parser.add_argument("--method", choices=("rk4", "cvodes"), default="rk4",
-                        help="rk4: compiled fixed step (fast, default); cvodes: adaptive (accurate)")
+    parser.add_argument(
+        "--initial-offset",
+        type=float,
+        default=0.0,
+        metavar="METRES",
+        help="initial lateral offset from the reference, positive to the left",
+    )
+    parser.add_argument(
+        "--dt", type=float, default=1e-3, help="fixed step / output interval [s] (default 1e-3)"
+    )
+    parser.add_argument(
+        "--method",
+        choices=("rk4", "cvodes"),
+        default="rk4",
+        help="rk4: compiled fixed step (fast, default); cvodes: adaptive (accurate)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the measurement noise (default 0)")
-    parser.add_argument("--plot", metavar="FILE", default=None, help="write the tracking figure (PNG/SVG/PDF)")
+    parser.add_argument(
+        "--plot", metavar="FILE", default=None, help="write the tracking figure (PNG/SVG/PDF)"
+    )
     parser.add_argument("--csv", metavar="FILE", default=None, help="write the time series as CSV")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
@@ -101,15 +155,18 @@ def _text(payload: dict) -> str:
     def fmt(v):
         return "n/a" if v is None else f"{v:.6g}"
 
-    return "\n".join([
-        f"tracking {payload['reference']} with {payload['controller']} for {payload['duration']:g} s "
-        f"(disturbance {payload['disturbance']}, ESO β1={payload['eso_beta1']:g} β2={payload['eso_beta2']:g})",
-        f"position error max       {fmt(payload['position_error_max'])} m",
-        f"position error rms       {fmt(payload['position_error_rms'])} m",
-        f"steady position err max  {fmt(payload['steady_position_error_max'])} m (t >= 5 s)",
-        f"disturbance est. err max {fmt(payload['disturbance_estimate_error_max'])} m/s² (outside edge windows)",
-        f"overshoot                {fmt(payload['overshoot_percent'])} %",
-    ] + ([f"plot: {payload['plot']}"] if payload.get("plot") else []))
+    return "\n".join(
+        [
+            f"tracking {payload['reference']} with {payload['controller']} for {payload['duration']:g} s "
+            f"(disturbance {payload['disturbance']}, ESO β1={payload['eso_beta1']:g} β2={payload['eso_beta2']:g})",
+            f"position error max       {fmt(payload['position_error_max'])} m",
+            f"position error rms       {fmt(payload['position_error_rms'])} m",
+            f"steady position err max  {fmt(payload['steady_position_error_max'])} m (t >= 5 s)",
+            f"disturbance est. err max {fmt(payload['disturbance_estimate_error_max'])} m/s² (outside edge windows)",
+            f"overshoot                {fmt(payload['overshoot_percent'])} %",
+        ]
+        + ([f"plot: {payload['plot']}"] if payload.get("plot") else [])
+    )
 
 
 def _controller_estimate_metrics(loop, result) -> dict:
@@ -127,8 +184,15 @@ def _controller_estimate_metrics(loop, result) -> dict:
     if estimate is result.z2:
         return {}
     edges = loop.disturbance.profile.edges_until(result.t[-1])
-    own = tracking_metrics(result.t, result.states[:, :5], result.refs, z2=estimate, xt=result.xt,
-                           edges=edges, commands=result.commands).to_dict()
+    own = tracking_metrics(
+        result.t,
+        result.states[:, :5],
+        result.refs,
+        z2=estimate,
+        xt=result.xt,
+        edges=edges,
+        commands=result.commands,
+    ).to_dict()
     keys = ("disturbance_estimate_error_max", "disturbance_estimate_error_rms")
     out = {f"eso_{k}": result.metrics.to_dict()[k] for k in keys}
     out.update({k: own[k] for k in keys})
@@ -151,19 +215,36 @@ def run(args: argparse.Namespace) -> int:
     duration = args.duration
     if duration is None:
         duration = reference.duration if reference.duration else _DEFAULT_DURATION
-    options = ClosedLoopOptions(torque_limit=args.torque_limit, delay=args.delay, noise=args.noise,
-                                use_eso=not args.no_eso, delay_signal=args.delay_signal)
+    options = ClosedLoopOptions(
+        torque_limit=args.torque_limit,
+        delay=args.delay,
+        noise=args.noise,
+        use_eso=not args.no_eso,
+        delay_signal=args.delay_signal,
+    )
     loop = closed_loop(config, reference, disturbance_from_spec(args.disturbance), controller, options)
-    result = simulate(loop, duration, dt=args.dt, method=args.method, seed=args.seed,
-                      initial_offset=args.initial_offset)
+    result = simulate(
+        loop, duration, dt=args.dt, method=args.method, seed=args.seed, initial_offset=args.initial_offset
+    )
     payload = dict(result.metrics.to_dict())
     payload.update(_controller_estimate_metrics(loop, result))
-    payload.update(controller=args.controller, reference=reference.name, disturbance=args.disturbance,
-                   duration=float(duration), dt=args.dt, method=args.method, seed=args.seed,
-                   noise=args.noise, delay=result.meta.get("delay", 0.0), delay_signal=args.delay_signal,
-                   eso_beta1=config.eso.beta1,
-                   eso_beta2=config.eso.beta2, use_eso=not args.no_eso,
-                   initial_offset=args.initial_offset, compiled=result.meta.get("compiled"))
+    payload.update(
+        controller=args.controller,
+        reference=reference.name,
+        disturbance=args.disturbance,
+        duration=float(duration),
+        dt=args.dt,
+        method=args.method,
+        seed=args.seed,
+        noise=args.noise,
+        delay=result.meta.get("delay", 0.0),
+        delay_signal=args.delay_signal,
+        eso_beta1=config.eso.beta1,
+        eso_beta2=config.eso.beta2,
+        use_eso=not args.no_eso,
+        initial_offset=args.initial_offset,
+        compiled=result.meta.get("compiled"),
+    )
     if args.plot:
         result.plot(args.plot)
         payload["plot"] = str(args.plot)

@@ -18,8 +18,13 @@ def analysis_stage(ctx: DemoContext) -> dict[str, Any]:
     s = res.summary
     rel = [str(Path("report") / f.name) for f in res.files]
     rec = s["recommendation"]
-    return {"files": rel, "stable": s["stable"], "verdict": s["verdict"],
-            "phase_margin_v_deg": s["margins"]["v"]["phase_margin_deg"],
-            "phase_margin_omega_deg": s["margins"]["omega"]["phase_margin_deg"],
-            "delay_margin_v_s": s["margins"]["v"]["delay_margin_s"],
-            "recommended_eso_bandwidth_rad_s": rec["bandwidth_rad_s"], "seconds": res.seconds}
+    return {
+        "files": rel,
+        "stable": s["stable"],
+        "verdict": s["verdict"],
+        "phase_margin_v_deg": s["margins"]["v"]["phase_margin_deg"],
+        "phase_margin_omega_deg": s["margins"]["omega"]["phase_margin_deg"],
+        "delay_margin_v_s": s["margins"]["v"]["delay_margin_s"],
+        "recommended_eso_bandwidth_rad_s": rec["bandwidth_rad_s"],
+        "seconds": res.seconds,
+    }

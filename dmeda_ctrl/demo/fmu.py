@@ -1,6 +1,4 @@
-"""``dmeda demo`` stage: export FMUs, validate them, simulate with FMPy, compare with native.
-
-"""
+"""``dmeda demo`` stage: export FMUs, validate them, simulate with FMPy, compare with native."""
 
 from __future__ import annotations
 
@@ -63,9 +61,14 @@ def fmu_stage(ctx: DemoContext) -> dict[str, Any]:
     edges = np.arange(0.0, t_plant + 1e-9, 0.5)
     vals = np.column_stack([1.2 * np.sin(edges[:-1]), 0.8 * np.cos(0.7 * edges[:-1])])
     tab_t, tab_u = np.repeat(edges, 2)[1:-1], np.repeat(vals, 2, axis=0)
-    res = simulate_with_fmpy(plant.path, duration=t_plant, step=0.01, tolerance=1e-10,
-                             start_values={"v": 0.1},
-                             input=input_table(tab_t, tau_r=tab_u[:, 0], tau_l=tab_u[:, 1]))
+    res = simulate_with_fmpy(
+        plant.path,
+        duration=t_plant,
+        step=0.01,
+        tolerance=1e-10,
+        start_values={"v": 0.1},
+        input=input_table(tab_t, tau_r=tab_u[:, 0], tau_l=tab_u[:, 1]),
+    )
     keep = np.r_[0, np.flatnonzero(np.diff(res["time"]) > 0) + 1]
     fmu_states = np.column_stack([res[n][keep] for n in ("x", "y", "theta", "v", "omega")])
     native_plant = plant_solution(res["time"][keep], tab_t, tab_u, ctx.config.robot, x0=[0, 0, 0, 0.1, 0])
@@ -81,11 +84,13 @@ def fmu_stage(ctx: DemoContext) -> dict[str, Any]:
 
     # master with the plant FMU (ME, zero-order hold at h = step) vs native closed loop
     cos = cosimulate(plant.path, loop, duration=t_loop, step=step)
-    cos_diff = float(np.max(np.hypot(cos.states[:n, 0] - native.states[:n, 0],
-                                     cos.states[:n, 1] - native.states[:n, 1])))
+    cos_diff = float(
+        np.max(np.hypot(cos.states[:n, 0] - native.states[:n, 0], cos.states[:n, 1] - native.states[:n, 1]))
+    )
     summary = {
         "reference": reference if reference in ("line", "circle") else Path(reference).name,
-        "plant_fmu": plant.path.name, "closed_loop_fmu": closed.path.name,
+        "plant_fmu": plant.path.name,
+        "closed_loop_fmu": closed.path.name,
         "validation_problems": problems,
         "plant_fmpy_cvode_vs_casadi_cvodes_max_relative_difference": plant_diff,
         "closed_loop_cs_vs_native_rk4_max_state_difference": cl_diff,
@@ -93,7 +98,8 @@ def fmu_stage(ctx: DemoContext) -> dict[str, Any]:
         "cosim_steps_per_second": cos.meta["steps_per_second"],
         "native_position_error_max_m": native.metrics.position_error_max,
         "fmu_position_error_max_m": float(np.max(cl["position_error"])),
-        "durations_s": {"plant": t_plant, "closed_loop": t_loop}, "step_s": step,
+        "durations_s": {"plant": t_plant, "closed_loop": t_loop},
+        "step_s": step,
     }
     atomic_write_text(out / "fmu_summary.json", dumps_json(summary, indent=2) + "\n")
     files = [f"fmu/{plant.path.name}", f"fmu/{closed.path.name}", "fmu/fmu_summary.json"]

@@ -43,14 +43,14 @@ STAGES.register("fmu", "dmeda_ctrl.demo.fmu:fmu_stage", help="export, validate a
 #: One-line summaries printed by ``dmeda demo`` (format strings over a stage's summary).
 HEADLINES: dict[str, str] = {
     "plan": "DE-MMACO path {length:.2f} cells, A* {astar_length:.2f} (ratio {length_ratio:.3f}), "
-            "{time_ms:.0f} ms, heuristic {heuristic}",
+    "{time_ms:.0f} ms, heuristic {heuristic}",
     "track": "max position error {position_error_max:.4f} m, steady {steady_position_error_max:.4f} m, "
-             "disturbance-estimate error {disturbance_estimate_error_max:.3f} m/s^2",
+    "disturbance-estimate error {disturbance_estimate_error_max:.3f} m/s^2",
     "analysis": "closed loop {verdict}; phase margins v {phase_margin_v_deg:.1f} deg, "
-                "omega {phase_margin_omega_deg:.1f} deg",
+    "omega {phase_margin_omega_deg:.1f} deg",
     "fmu": "FMPy vs CasADi: plant {plant_fmpy_cvode_vs_casadi_cvodes_max_relative_difference:.1e} (rel.), "
-           "closed-loop CS {closed_loop_cs_vs_native_rk4_max_state_difference:.1e}, "
-           "co-simulation {cosim_master_vs_native_max_position_difference_m:.1e} m",
+    "closed-loop CS {closed_loop_cs_vs_native_rk4_max_state_difference:.1e}, "
+    "co-simulation {cosim_master_vs_native_max_position_difference_m:.1e} m",
 }
 
 
@@ -65,9 +65,14 @@ def headline(name: str, summary: dict[str, Any]) -> str:
         return ""
 
 
-def run_demo(out: str | Path, seed: int = 0, quick: bool = False, config: Config | None = None,
-             stages: Sequence[str] | None = None,
-             progress: Callable[[str], None] | None = None) -> DemoResult:
+def run_demo(
+    out: str | Path,
+    seed: int = 0,
+    quick: bool = False,
+    config: Config | None = None,
+    stages: Sequence[str] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> DemoResult:
     """Run the demo pipeline and write everything into *out* atomically.
 
     Parameters
@@ -90,8 +95,9 @@ def run_demo(out: str | Path, seed: int = 0, quick: bool = False, config: Config
     config = config or default_config()
     start = time.perf_counter()
     with atomic_directory(out) as tmp:
-        ctx = DemoContext(out=tmp, config=config, seed=int(seed),
-                          rng=np.random.default_rng(seed), quick=quick)
+        ctx = DemoContext(
+            out=tmp, config=config, seed=int(seed), rng=np.random.default_rng(seed), quick=quick
+        )
         for name in names:
             if progress is not None:
                 progress(name)

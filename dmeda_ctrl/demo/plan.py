@@ -38,19 +38,50 @@ def plan_stage(ctx: DemoContext) -> dict[str, Any]:
     seed = int(ctx.rng.integers(0, 2**31 - 1))
     best = planner("de-mmaco").warm_up().solve(problem, seed=seed)
     optimum = planner("astar").solve(problem)
-    traj = trajectory_from_path(best.path, cell_size=CELL_SIZE, v_max=0.5, a_max=0.5, omega_max=1.0,
-                                grid=grid, waypoints=best.smoothed_path,
-                                meta={"map": "demo 20x20, 20 % obstacles", "algorithm": best.algorithm,
-                                      "heuristic": best.heuristic, "seed": seed})
-    fig = plot_paths(grid, {"DE-MMACO": best, "A*": optimum}, problem.start, problem.goal,
-                     title="DE-MMACO vs A* (20x20, 20 % obstacles)", smoothed=True)
+    traj = trajectory_from_path(
+        best.path,
+        cell_size=CELL_SIZE,
+        v_max=0.5,
+        a_max=0.5,
+        omega_max=1.0,
+        grid=grid,
+        waypoints=best.smoothed_path,
+        meta={
+            "map": "demo 20x20, 20 % obstacles",
+            "algorithm": best.algorithm,
+            "heuristic": best.heuristic,
+            "seed": seed,
+        },
+    )
+    fig = plot_paths(
+        grid,
+        {"DE-MMACO": best, "A*": optimum},
+        problem.start,
+        problem.goal,
+        title="DE-MMACO vs A* (20x20, 20 % obstacles)",
+        smoothed=True,
+    )
     save_figure(fig, ctx.out / "map_paths.png")
-    plan = {"map": format_text_grid(grid).splitlines(), "start": list(problem.start), "goal": list(problem.goal),
-            "de_mmaco": best.to_dict(), "astar": optimum.to_dict(), "cell_size_m": CELL_SIZE}
+    plan = {
+        "map": format_text_grid(grid).splitlines(),
+        "start": list(problem.start),
+        "goal": list(problem.goal),
+        "de_mmaco": best.to_dict(),
+        "astar": optimum.to_dict(),
+        "cell_size_m": CELL_SIZE,
+    }
     atomic_write_text(ctx.out / "plan.json", dumps_json(plan, indent=2) + "\n")
     save_reference_json(traj, ctx.out / "reference.json")
-    return {"files": ["map_paths.png", "plan.json", "reference.json"], "reference": "reference.json",
-            "length": best.length, "astar_length": optimum.length, "smoothed_length": best.smoothed_length,
-            "length_ratio": best.length / optimum.length, "time_ms": best.time_ms,
-            "heuristic": best.heuristic, "trajectory_duration_s": traj.duration,
-            "trajectory_collision_free": traj.collision_free, "cell_size_m": CELL_SIZE}
+    return {
+        "files": ["map_paths.png", "plan.json", "reference.json"],
+        "reference": "reference.json",
+        "length": best.length,
+        "astar_length": optimum.length,
+        "smoothed_length": best.smoothed_length,
+        "length_ratio": best.length / optimum.length,
+        "time_ms": best.time_ms,
+        "heuristic": best.heuristic,
+        "trajectory_duration_s": traj.duration,
+        "trajectory_collision_free": traj.collision_free,
+        "cell_size_m": CELL_SIZE,
+    }

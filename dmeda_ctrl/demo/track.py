@@ -49,5 +49,9 @@ def track_stage(ctx: DemoContext) -> dict[str, Any]:
     summary.update(reference=reference.name, reference_file=ref_file, duration=duration)
     atomic_write_text(out / "tracking.json", dumps_json(summary) + "\n")
     metrics = result.metrics.to_dict()
-    return {"files": ["tracking.png", "tracking.csv", "tracking.json"], "reference": reference.name,
-            "duration": duration, **metrics}
+    return {
+        "files": ["tracking.png", "tracking.csv", "tracking.json"],
+        "reference": reference.name,
+        "duration": duration,
+        **metrics,
+    }

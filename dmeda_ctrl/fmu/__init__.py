@@ -12,8 +12,15 @@ from __future__ import annotations
 
 from dmeda_ctrl._lazy import lazy_exports
 
-_WHERE = {"export_plant_fmu": "export", "export_closed_loop_fmu": "export", "open_fmu": "reader",
-          "inspect_fmu": "reader", "simulate_with_fmpy": "simulate", "input_table": "simulate",
-          "cosimulate": "master", "cosim_benchmark": "benchmark"}
+_WHERE = {
+    "export_plant_fmu": "export",
+    "export_closed_loop_fmu": "export",
+    "open_fmu": "reader",
+    "inspect_fmu": "reader",
+    "simulate_with_fmpy": "simulate",
+    "input_table": "simulate",
+    "cosimulate": "master",
+    "cosim_benchmark": "benchmark",
+}
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, _WHERE)

@@ -8,6 +8,7 @@ collected (never printed: ``--json`` keeps stdout clean) and appended to errors.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 from collections.abc import Sequence
 
@@ -55,6 +56,7 @@ class FMUAdapter:
     def _log(self, status: int, category: bytes | str, message: bytes | str) -> None:
         def dec(s):
             return s.decode("utf-8", "replace") if isinstance(s, bytes) else str(s)
+
         self.messages.append(" ".join(dec(message).split()))
 
     def _fail(self, what: str, exc: Exception) -> FMUError:
@@ -65,8 +67,12 @@ class FMUAdapter:
         """Instantiate, set start values (by value reference) and initialise at *start_time*."""
         md = self.handle.model_description
         ident = self.handle.model_identifier
-        common = dict(guid=md.guid, unzipDirectory=str(self.handle.directory), modelIdentifier=ident,
-                      instanceName=self._name)
+        common = dict(
+            guid=md.guid,
+            unzipDirectory=str(self.handle.directory),
+            modelIdentifier=ident,
+            instanceName=self._name,
+        )
         try:
             if self.fmi3:
                 from fmpy.fmi3 import FMU3Model, FMU3Slave
@@ -80,10 +86,15 @@ class FMUAdapter:
                 self._log3 = log3  # keep alive
                 self._fmu.instantiate(logMessage=log3)
             else:
-                from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE,
-                                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                                       fmi2CallbackLoggerTYPE)
                 from fmpy import calloc, free
+                from fmpy.fmi2 import (
+                    FMU2Model,
+                    FMU2Slave,
+                    fmi2CallbackAllocateMemoryTYPE,
+                    fmi2CallbackFreeMemoryTYPE,
+                    fmi2CallbackFunctions,
+                    fmi2CallbackLoggerTYPE,
+                )
 
                 cls = FMU2Model if self.interface == "ME" else FMU2Slave
                 self._fmu = cls(**common)
@@ -165,10 +176,8 @@ class FMUAdapter:
         if self._fmu is None:
             return
         for call in (self._fmu.terminate, self._fmu.freeInstance):
-            try:
+            with contextlib.suppress(Exception):  # best-effort clean-up
                 call()
-            except Exception:  # noqa: BLE001 - best-effort clean-up
-                pass
         self._fmu = None
 
     # ---- values -----------------------------------------------------------------------
@@ -200,8 +209,16 @@ class FMUAdapter:
         """Advance a Co-Simulation FMU from *t* by *h*."""
         if self.fmi3:
             ev, term, early = self._flags
-            status = self._do_step(self._c, t, h, True, ctypes.byref(ev), ctypes.byref(term),
-                                   ctypes.byref(early), ctypes.byref(self._last))
+            status = self._do_step(
+                self._c,
+                t,
+                h,
+                True,
+                ctypes.byref(ev),
+                ctypes.byref(term),
+                ctypes.byref(early),
+                ctypes.byref(self._last),
+            )
         else:
             status = self._do_step(self._c, t, h, 1)
         self._ok(status, f"doStep at t={t:g}")

@@ -18,8 +18,9 @@ from dmeda_ctrl.options import require_positive
 __all__ = ["cosim_benchmark"]
 
 
-def cosim_benchmark(duration: float = 5.0, step: float = 1e-3, reference: str = "circle",
-                    repeats: int = 1, config=None) -> dict[str, Any]:
+def cosim_benchmark(
+    duration: float = 5.0, step: float = 1e-3, reference: str = "circle", repeats: int = 1, config=None
+) -> dict[str, Any]:
     """Steps/s of the master on the plant FMU (ME and CS) and of native compiled RK4, side by side.
 
     Parameters
@@ -61,20 +62,36 @@ def cosim_benchmark(duration: float = 5.0, step: float = 1e-3, reference: str = 
     with tempfile.TemporaryDirectory(prefix="dmeda_cosim_bench_") as tmp:
         me = export_plant_fmu(Path(tmp) / "plant_me.fmu", fmi=3).path
         cs = export_plant_fmu(Path(tmp) / "plant_cs.fmu", fmi=2, fixed_step=step).path
-        for name, path, coupling in (("ME (FMI 3) zoh", me, "zoh"), ("ME (FMI 3) stage-RK4", me, "stage"),
-                                     ("CS (FMI 2) zoh", cs, "zoh")):
+        for name, path, coupling in (
+            ("ME (FMI 3) zoh", me, "zoh"),
+            ("ME (FMI 3) stage-RK4", me, "stage"),
+            ("CS (FMI 2) zoh", cs, "zoh"),
+        ):
             best, res = float("inf"), None
             for _ in range(int(repeats)):
                 res = cosimulate(path, loop, duration, step, coupling=coupling)
                 best = min(best, res.meta["loop_seconds"])
             sps = res.meta["steps"] / best
-            diff = float(np.max(np.hypot(res.states[:, 0] - native.states[:, 0],
-                                         res.states[:, 1] - native.states[:, 1])))
-            cases[name] = {"steps_per_second": sps, "loop_seconds": best,
-                           "ratio_native_to_master": native_sps / sps,
-                           "max_position_difference_to_native_m": diff}
-    return {"duration": duration, "step": step, "steps": n_steps, "reference": reference,
-            "native_steps_per_second": native_sps, "native_seconds": native_best,
-            "native_compiled": bool(sim.compiled), "cases": cases,
-            "note": "native = models.simulate rk4 (compiled chunk, incl. output evaluation); "
-                    "master = Python loop time only; 2 shared cores, timings noisy"}
+            diff = float(
+                np.max(
+                    np.hypot(res.states[:, 0] - native.states[:, 0], res.states[:, 1] - native.states[:, 1])
+                )
+            )
+            cases[name] = {
+                "steps_per_second": sps,
+                "loop_seconds": best,
+                "ratio_native_to_master": native_sps / sps,
+                "max_position_difference_to_native_m": diff,
+            }
+    return {
+        "duration": duration,
+        "step": step,
+        "steps": n_steps,
+        "reference": reference,
+        "native_steps_per_second": native_sps,
+        "native_seconds": native_best,
+        "native_compiled": bool(sim.compiled),
+        "cases": cases,
+        "note": "native = models.simulate rk4 (compiled chunk, incl. output evaluation); "
+        "master = Python loop time only; 2 shared cores, timings noisy",
+    }

@@ -24,8 +24,16 @@ def relative_difference(a, b) -> float:
     return float(np.max(np.abs(a - b) / (1.0 + np.abs(b))))
 
 
-def plant_solution(times, table_t, table_u, params: RobotParameters | None = None, x0=None,
-                   p=None, rtol: float = 1e-12, atol: float = 1e-12) -> np.ndarray:
+def plant_solution(
+    times,
+    table_t,
+    table_u,
+    params: RobotParameters | None = None,
+    x0=None,
+    p=None,
+    rtol: float = 1e-12,
+    atol: float = 1e-12,
+) -> np.ndarray:
     """Plant states at *times* under torques linearly interpolated from a table.
 
     A repeated time stamp in the table is a jump (FMPy's convention for input events).

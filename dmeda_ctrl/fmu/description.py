@@ -59,30 +59,74 @@ def _groups(spec: ModelSpec):
 
 
 def _fmi3(spec: ModelSpec, token: str, fixed_step: float) -> str:
-    lines = ['<?xml version="1.0" encoding="UTF-8"?>',
-             "<fmiModelDescription " + _attrs(
-                 fmiVersion="3.0", modelName=spec.identifier, description=spec.description,
-                 instantiationToken=token, generationTool=f"dmeda_ctrl {__version__}",
-                 generationDateAndTime=_now(), variableNamingConvention="structured") + ">",
-             "  <ModelExchange " + _attrs(
-                 modelIdentifier=spec.identifier, needsCompletedIntegratorStep="false",
-                 canGetAndSetFMUState="true", canSerializeFMUState="true") + "/>",
-             "  <DefaultExperiment " + _attrs(startTime=_fmt(spec.start_time), stopTime=_fmt(spec.stop_time),
-                                              tolerance="1e-06", stepSize=_fmt(fixed_step)) + "/>",
-             "  <ModelVariables>",
-             "    <Float64 " + _attrs(name="time", valueReference=0, causality="independent",
-                                      variability="continuous", description="simulation time [s]") + "/>"]
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        "<fmiModelDescription "
+        + _attrs(
+            fmiVersion="3.0",
+            modelName=spec.identifier,
+            description=spec.description,
+            instantiationToken=token,
+            generationTool=f"dmeda_ctrl {__version__}",
+            generationDateAndTime=_now(),
+            variableNamingConvention="structured",
+        )
+        + ">",
+        "  <ModelExchange "
+        + _attrs(
+            modelIdentifier=spec.identifier,
+            needsCompletedIntegratorStep="false",
+            canGetAndSetFMUState="true",
+            canSerializeFMUState="true",
+        )
+        + "/>",
+        "  <DefaultExperiment "
+        + _attrs(
+            startTime=_fmt(spec.start_time),
+            stopTime=_fmt(spec.stop_time),
+            tolerance="1e-06",
+            stepSize=_fmt(fixed_step),
+        )
+        + "/>",
+        "  <ModelVariables>",
+        "    <Float64 "
+        + _attrs(
+            name="time",
+            valueReference=0,
+            causality="independent",
+            variability="continuous",
+            description="simulation time [s]",
+        )
+        + "/>",
+    ]
     rows = _groups(spec)
     for v, vr, causality, variability, initial, has_start in rows:
-        lines.append("    <Float64 " + _attrs(
-            name=v.name, valueReference=vr, description=v.description, causality=causality,
-            variability=variability, initial=initial if initial != "calculated" else None,
-            start=_fmt(v.start) if has_start else None) + "/>")
+        lines.append(
+            "    <Float64 "
+            + _attrs(
+                name=v.name,
+                valueReference=vr,
+                description=v.description,
+                causality=causality,
+                variability=variability,
+                initial=initial if initial != "calculated" else None,
+                start=_fmt(v.start) if has_start else None,
+            )
+            + "/>"
+        )
     for i, v in enumerate(spec.states):
-        lines.append("    <Float64 " + _attrs(
-            name=f"der({v.name})", valueReference=spec.vr_derivatives + i,
-            description=f"derivative of {v.name}", causality="local", variability="continuous",
-            derivative=spec.vr_states + i) + "/>")
+        lines.append(
+            "    <Float64 "
+            + _attrs(
+                name=f"der({v.name})",
+                valueReference=spec.vr_derivatives + i,
+                description=f"derivative of {v.name}",
+                causality="local",
+                variability="continuous",
+                derivative=spec.vr_states + i,
+            )
+            + "/>"
+        )
     lines += ["  </ModelVariables>", "  <ModelStructure>"]
     outputs = [vr for _v, vr, c, *_ in rows if c == "output"]
     lines += [f'    <Output valueReference="{vr}"/>' for vr in outputs]
@@ -95,31 +139,60 @@ def _fmi3(spec: ModelSpec, token: str, fixed_step: float) -> str:
 
 
 def _fmi2(spec: ModelSpec, token: str, fixed_step: float) -> str:
-    lines = ['<?xml version="1.0" encoding="UTF-8"?>',
-             "<fmiModelDescription " + _attrs(
-                 fmiVersion="2.0", modelName=spec.identifier, description=spec.description,
-                 guid=token, generationTool=f"dmeda_ctrl {__version__}",
-                 generationDateAndTime=_now(), variableNamingConvention="structured",
-                 numberOfEventIndicators="0") + ">",
-             "  <CoSimulation " + _attrs(
-                 modelIdentifier=spec.identifier, canHandleVariableCommunicationStepSize="true",
-                 canGetAndSetFMUstate="true", canSerializeFMUstate="true") + ">",
-             "    <SourceFiles>",
-             f'      <File name="{MAIN_SOURCE[2]}"/>',
-             "    </SourceFiles>",
-             "  </CoSimulation>",
-             "  <DefaultExperiment " + _attrs(startTime=_fmt(spec.start_time), stopTime=_fmt(spec.stop_time),
-                                              tolerance="1e-06", stepSize=_fmt(fixed_step)) + "/>",
-             "  <ModelVariables>"]
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        "<fmiModelDescription "
+        + _attrs(
+            fmiVersion="2.0",
+            modelName=spec.identifier,
+            description=spec.description,
+            guid=token,
+            generationTool=f"dmeda_ctrl {__version__}",
+            generationDateAndTime=_now(),
+            variableNamingConvention="structured",
+            numberOfEventIndicators="0",
+        )
+        + ">",
+        "  <CoSimulation "
+        + _attrs(
+            modelIdentifier=spec.identifier,
+            canHandleVariableCommunicationStepSize="true",
+            canGetAndSetFMUstate="true",
+            canSerializeFMUstate="true",
+        )
+        + ">",
+        "    <SourceFiles>",
+        f'      <File name="{MAIN_SOURCE[2]}"/>',
+        "    </SourceFiles>",
+        "  </CoSimulation>",
+        "  <DefaultExperiment "
+        + _attrs(
+            startTime=_fmt(spec.start_time),
+            stopTime=_fmt(spec.stop_time),
+            tolerance="1e-06",
+            stepSize=_fmt(fixed_step),
+        )
+        + "/>",
+        "  <ModelVariables>",
+    ]
     rows = _groups(spec)
     index = {}
     for k, (v, vr, causality, variability, initial, has_start) in enumerate(rows, start=1):
         index[vr] = k
         real = f'<Real start="{_fmt(v.start)}"/>' if has_start else "<Real/>"
         lines.append(f"    <!-- index {k} -->")
-        lines.append("    <ScalarVariable " + _attrs(
-            name=v.name, valueReference=vr, description=v.description, causality=causality,
-            variability=variability, initial=initial) + f">{real}</ScalarVariable>")
+        lines.append(
+            "    <ScalarVariable "
+            + _attrs(
+                name=v.name,
+                valueReference=vr,
+                description=v.description,
+                causality=causality,
+                variability=variability,
+                initial=initial,
+            )
+            + f">{real}</ScalarVariable>"
+        )
     lines += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
     lines += [f'      <Unknown index="{index[vr]}"/>' for _v, vr, c, *_ in rows if c == "output"]
     lines.append("    </Outputs>")
@@ -141,16 +214,18 @@ def model_description_xml(spec: ModelSpec, fmi: int, token: str, fixed_step: flo
     raise ValueError(f"fmi must be 2 or 3, got {fmi!r}")
 
 
-
-
 def build_description_xml(spec: ModelSpec) -> str:
     """``sources/buildDescription.xml`` of an FMI 3.0 FMU (lets importers rebuild the binary)."""
-    return "\n".join([
-        '<?xml version="1.0" encoding="UTF-8"?>',
-        '<fmiBuildDescription fmiVersion="3.0">',
-        f'  <BuildConfiguration modelIdentifier="{spec.identifier}">',
-        '    <SourceFileSet language="C99">',
-        f'      <SourceFile name="{MAIN_SOURCE[3]}"/>',
-        "    </SourceFileSet>",
-        "  </BuildConfiguration>",
-        "</fmiBuildDescription>", ""])
+    return "\n".join(
+        [
+            '<?xml version="1.0" encoding="UTF-8"?>',
+            '<fmiBuildDescription fmiVersion="3.0">',
+            f'  <BuildConfiguration modelIdentifier="{spec.identifier}">',
+            '    <SourceFileSet language="C99">',
+            f'      <SourceFile name="{MAIN_SOURCE[3]}"/>',
+            "    </SourceFileSet>",
+            "  </BuildConfiguration>",
+            "</fmiBuildDescription>",
+            "",
+        ]
+    )

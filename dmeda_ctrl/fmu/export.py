@@ -17,9 +17,13 @@ from .spec import closed_loop_spec, plant_spec
 __all__ = ["export_plant_fmu", "export_closed_loop_fmu", "build_closed_loop"]
 
 
-def export_plant_fmu(path: str | os.PathLike[str], params: RobotParameters | None = None,
-                     fmi: int = 3, fixed_step: float = DEFAULT_FIXED_STEP,
-                     initial_state=(0.0, 0.0, 0.0, 0.0, 0.0)) -> ExportResult:
+def export_plant_fmu(
+    path: str | os.PathLike[str],
+    params: RobotParameters | None = None,
+    fmi: int = 3,
+    fixed_step: float = DEFAULT_FIXED_STEP,
+    initial_state=(0.0, 0.0, 0.0, 0.0, 0.0),
+) -> ExportResult:
     """Export the robot plant (DESIGN.md §3, variables of §9) as an FMU.
 
     Parameters
@@ -46,10 +50,17 @@ def build_closed_loop(reference="circle", config: Config | None = None, disturba
     return closed_loop(config or default_config(), reference=reference, disturbance_spec=disturbance)
 
 
-def export_closed_loop_fmu(path: str | os.PathLike[str], reference="circle",
-                           config: Config | None = None, fmi: int = 3,
-                           disturbance="constant", fixed_step: float = DEFAULT_FIXED_STEP,
-                           x0=None, stop_time: float | None = None, loop=None) -> ExportResult:
+def export_closed_loop_fmu(
+    path: str | os.PathLike[str],
+    reference="circle",
+    config: Config | None = None,
+    fmi: int = 3,
+    disturbance="constant",
+    fixed_step: float = DEFAULT_FIXED_STEP,
+    x0=None,
+    stop_time: float | None = None,
+    loop=None,
+) -> ExportResult:
     """Export the DME-DA closed loop with its reference as one FMU.
 
     Parameters

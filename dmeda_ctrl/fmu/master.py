@@ -28,17 +28,15 @@ import math
 import os
 import time
 from collections.abc import Mapping
-from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.errors import FMUInputError, ModelError, SimulationError
-from dmeda_ctrl.options import require_positive
-
 from dmeda_ctrl.models.evaluate import BufferedFunction
 from dmeda_ctrl.models.integrators import rk4_numeric
 from dmeda_ctrl.models.results import SimulationResult, assemble_result
+from dmeda_ctrl.options import require_positive
 
 from .adapter import FMUAdapter
 from .reader import open_fmu
@@ -48,9 +46,19 @@ __all__ = ["CANONICAL_NAMES", "COUPLINGS", "cosimulate", "controller_function", 
 _STATES = ("x", "y", "theta", "v", "omega")
 _TORQUES = ("tau_r", "tau_l")
 _W = ("force_x", "force_y", "force_theta", "accel_v", "accel_omega")
-_PARAMS = ("mass", "inertia", "wheel_radius", "track_width", "friction_x", "friction_y",
-           "friction_theta", "disturbance_x", "disturbance_y", "disturbance_theta",
-           "friction_smoothing")
+_PARAMS = (
+    "mass",
+    "inertia",
+    "wheel_radius",
+    "track_width",
+    "friction_x",
+    "friction_y",
+    "friction_theta",
+    "disturbance_x",
+    "disturbance_y",
+    "disturbance_theta",
+    "friction_smoothing",
+)
 #: Names the master knows: plant outputs, torque inputs, disturbance inputs, parameters.
 CANONICAL_NAMES = _STATES + _TORQUES + _W + _PARAMS
 COUPLINGS = ("zoh", "stage")
@@ -76,8 +84,9 @@ def controller_function(loop) -> ca.Function:
     ``meas`` the measured plant state (x, y, θ, v, ω).
     """
     if loop.n_states != loop.n_core:
-        raise ModelError("the co-simulation master does not model actuation delay; "
-                         "build the closed loop with delay = 0")
+        raise ModelError(
+            "the co-simulation master does not model actuation delay; build the closed loop with delay = 0"
+        )
     nc = loop.n_core - len(_STATES)
     xc, meas = ca.SX.sym("xc", nc), ca.SX.sym("meas", len(_STATES))
     t, p = ca.SX.sym("t"), ca.SX.sym("p", loop.p0.size)
@@ -87,8 +96,13 @@ def controller_function(loop) -> ca.Function:
     xdot, _ = loop.core(xk, t, p, noise, sent)
     outs = loop.core_outputs(xk, t, p, noise, sent)
     tau = outs[list(loop.core_outputs.name_out()).index("tau")]
-    return ca.Function("cosim_controller", [xc, meas, t, p], [tau, xdot[len(_STATES):]],
-                       ["xc", "meas", "t", "p"], ["tau", "xc_dot"])
+    return ca.Function(
+        "cosim_controller",
+        [xc, meas, t, p],
+        [tau, xdot[len(_STATES) :]],
+        ["xc", "meas", "t", "p"],
+        ["tau", "xc_dot"],
+    )
 
 
 def _check(handle, names: dict[str, str], need_w: bool, explicit: Mapping[str, str]) -> list[str]:
@@ -96,12 +110,16 @@ def _check(handle, names: dict[str, str], need_w: bool, explicit: Mapping[str, s
     missing = [n for n in required if n not in handle.variables]
     if missing:
         hint = "" if not need_w else " (a time-varying disturbance needs the force_*/accel_* inputs)"
-        raise FMUInputError(f"{handle.path.name}: missing expected variable(s) {', '.join(missing)}{hint}; "
-                            "map other names with mapping={'x': 'pos_x', ...}")
+        raise FMUInputError(
+            f"{handle.path.name}: missing expected variable(s) {', '.join(missing)}{hint}; "
+            "map other names with mapping={'x': 'pos_x', ...}"
+        )
     wrong = [n for n in explicit if n in _PARAMS and names[n] not in handle.variables]
     if wrong:
-        raise FMUInputError(f"{handle.path.name}: mapped parameter(s) not in the FMU: "
-                            + ", ".join(f"{n}->{names[n]}" for n in wrong))
+        raise FMUInputError(
+            f"{handle.path.name}: mapped parameter(s) not in the FMU: "
+            + ", ".join(f"{n}->{names[n]}" for n in wrong)
+        )
     return [n for n in _PARAMS if names[n] in handle.variables]
 
 
@@ -143,9 +161,19 @@ def _stage_step(rhs: _StageRHS, t, xs, xc, h):
     return xs_n, xc_n
 
 
-def cosimulate(fmu_path: str | os.PathLike[str], loop=None, duration: float = 10.0, step: float = 1e-3,
-               coupling: str = "zoh", interface: str = "auto", mapping: Mapping[str, str] | None = None,
-               x0=None, p=None, reference="circle", config=None):
+def cosimulate(
+    fmu_path: str | os.PathLike[str],
+    loop=None,
+    duration: float = 10.0,
+    step: float = 1e-3,
+    coupling: str = "zoh",
+    interface: str = "auto",
+    mapping: Mapping[str, str] | None = None,
+    x0=None,
+    p=None,
+    reference="circle",
+    config=None,
+):
     """Co-simulate the DME-DA controller (Python) with a plant FMU.
 
     Parameters
@@ -192,16 +220,19 @@ def cosimulate(fmu_path: str | os.PathLike[str], loop=None, duration: float = 10
 
     with open_fmu(fmu_path, interface=interface) as handle:
         if coupling == "stage" and handle.interface != "ME":
-            raise FMUInputError(f"{handle.path.name}: coupling 'stage' needs a Model Exchange FMU "
-                                f"(this one is used as {handle.interface})")
+            raise FMUInputError(
+                f"{handle.path.name}: coupling 'stage' needs a Model Exchange FMU "
+                f"(this one is used as {handle.interface})"
+            )
         param_names = _check(handle, names, need_w, mapping or {})
         vr = handle.vr
         start = {vr(names[n]): float(v) for n, v in zip(_STATES, x0[:5])}
         start.update({vr(names[n]): float(p[_PARAMS.index(n)]) for n in param_names})
         fmu = FMUAdapter(handle)
         try:
-            return _run(loop, handle, fmu, ctrl_fun, names, start, x0, p, need_w, n_steps, step,
-                        coupling, param_names)
+            return _run(
+                loop, handle, fmu, ctrl_fun, names, start, x0, p, need_w, n_steps, step, coupling, param_names
+            )
         finally:
             fmu.close()
 
@@ -219,7 +250,7 @@ def _run(loop, handle, fmu, ctrl_fun, names, start, x0, p, need_w, n_steps, h, c
     w_fun = loop.disturbance.profile.function if need_w else None
     states = np.empty((n_steps + 1, loop.n_core))
     taus = np.empty((n_steps + 1, 2))
-    xc = np.array(x0[5:loop.n_core], dtype=float)
+    xc = np.array(x0[5 : loop.n_core], dtype=float)
     meas = fmu.get(meas_buf).copy()
     states[0] = np.concatenate([meas, xc])
     loop_start = time.perf_counter()
@@ -258,14 +289,26 @@ def _run(loop, handle, fmu, ctrl_fun, names, start, x0, p, need_w, n_steps, h, c
     ctrl.args[1][:] = meas
     ctrl.args[2][0] = t0 + n_steps * h
     taus[n_steps] = ctrl()[0]
-    meta = {"method": f"cosim-{fmu.interface}", "fmu": str(handle.path), "fmi_version": handle.fmi_version,
-            "interface": fmu.interface, "coupling": coupling, "step": h, "dt": h,
-            "duration": n_steps * h, "steps": n_steps, "loop_seconds": loop_seconds,
-            "wall_seconds": time.perf_counter() - wall,
-            "steps_per_second": n_steps / loop_seconds if loop_seconds > 0 else None,
-            "parameters_set": list(param_names), "mapping": {k: v for k, v in names.items() if k != v},
-            "controller": loop.controller.name, "reference": loop.reference.name,
-            "disturbance": loop.disturbance.name, "fmu_messages": fmu.messages[-5:]}
+    meta = {
+        "method": f"cosim-{fmu.interface}",
+        "fmu": str(handle.path),
+        "fmi_version": handle.fmi_version,
+        "interface": fmu.interface,
+        "coupling": coupling,
+        "step": h,
+        "dt": h,
+        "duration": n_steps * h,
+        "steps": n_steps,
+        "loop_seconds": loop_seconds,
+        "wall_seconds": time.perf_counter() - wall,
+        "steps_per_second": n_steps / loop_seconds if loop_seconds > 0 else None,
+        "parameters_set": list(param_names),
+        "mapping": {k: v for k, v in names.items() if k != v},
+        "controller": loop.controller.name,
+        "reference": loop.reference.name,
+        "disturbance": loop.disturbance.name,
+        "fmu_messages": fmu.messages[-5:],
+    }
     return _result(loop, states, taus, p, t0, h, meta)
 
 

@@ -10,6 +10,7 @@ the ``with`` block) removes it.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import tempfile
@@ -35,10 +36,11 @@ def check_members(names: Iterable[str], source: str = "FMU") -> None:
     for name in names:
         norm = name.replace("\\", "/")
         parts = PurePosixPath(norm).parts
-        if (norm.startswith("/") or (len(norm) > 1 and norm[1] == ":") or ".." in parts
-                or "\x00" in norm):
-            raise FMUInputError(f"{source}: unsafe archive member {name!r} (absolute path or '..' "
-                                f"would escape the extraction folder)")
+        if norm.startswith("/") or (len(norm) > 1 and norm[1] == ":") or ".." in parts or "\x00" in norm:
+            raise FMUInputError(
+                f"{source}: unsafe archive member {name!r} (absolute path or '..' "
+                f"would escape the extraction folder)"
+            )
 
 
 def _read_zip(path: Path) -> zipfile.ZipFile:
@@ -99,17 +101,15 @@ class FMUHandle:
             shutil.rmtree(self._root, ignore_errors=True)
             self._root = None
 
-    def __enter__(self) -> "FMUHandle":
+    def __enter__(self) -> FMUHandle:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
 
     def __del__(self) -> None:  # best effort: never leave extraction folders behind
-        try:
+        with contextlib.suppress(Exception):  # interpreter shutdown
             self.close()
-        except Exception:  # noqa: BLE001 - interpreter shutdown
-            pass
 
 
 def _select_interface(md: Any, interface: str, name: str) -> str:
@@ -152,8 +152,12 @@ def require_variables(handle: FMUHandle, names: Iterable[str]) -> None:
         raise FMUInputError(f"{handle.path.name}: missing expected variable(s) {', '.join(missing)}")
 
 
-def open_fmu(path: str | os.PathLike[str], interface: str = "auto",
-             required: Iterable[str] = (), workdir: str | os.PathLike[str] | None = None) -> FMUHandle:
+def open_fmu(
+    path: str | os.PathLike[str],
+    interface: str = "auto",
+    required: Iterable[str] = (),
+    workdir: str | os.PathLike[str] | None = None,
+) -> FMUHandle:
     """Check and extract an FMU.
 
     Parameters
@@ -197,8 +201,15 @@ def open_fmu(path: str | os.PathLike[str], interface: str = "auto",
                 raise
         except (zipfile.BadZipFile, EOFError, zipfile.LargeZipFile) as exc:
             raise FMUInputError(f"{path.name}: corrupt FMU archive ({_one(exc)})") from None
-    return FMUHandle(path=path, directory=final, model_description=md, interface=iface,
-                     fmi_version=md.fmiVersion, variables=variables, _root=root)
+    return FMUHandle(
+        path=path,
+        directory=final,
+        model_description=md,
+        interface=iface,
+        fmi_version=md.fmiVersion,
+        variables=variables,
+        _root=root,
+    )
 
 
 def inspect_fmu(path: str | os.PathLike[str], validate: bool = True) -> dict[str, Any]:
@@ -218,8 +229,11 @@ def inspect_fmu(path: str | os.PathLike[str], validate: bool = True) -> dict[str
                 zf.testzip()
         except (zipfile.BadZipFile, EOFError) as exc:
             raise FMUInputError(f"{path.name}: corrupt FMU archive ({_one(exc)})") from None
-    interfaces = [k for k, b in (("ModelExchange", md.modelExchange), ("CoSimulation", md.coSimulation))
-                  if b is not None]
+    interfaces = [
+        k
+        for k, b in (("ModelExchange", md.modelExchange), ("CoSimulation", md.coSimulation))
+        if b is not None
+    ]
     platforms = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
     groups: dict[str, list[str]] = {}
     for v in md.modelVariables:
@@ -230,7 +244,16 @@ def inspect_fmu(path: str | os.PathLike[str], validate: bool = True) -> dict[str
 
         problems = list(validate_fmu(os.fspath(path)))
     here = fmpy.platform_tuple if md.fmiVersion.startswith("3") else fmpy.platform
-    return {"path": str(path), "fmi_version": md.fmiVersion, "model_name": md.modelName,
-            "interfaces": interfaces, "platforms": platforms, "runs_here": here in platforms,
-            "variables": groups, "n_variables": len(md.modelVariables),
-            "n_states": len(md.derivatives), "problems": problems, "valid": not problems}
+    return {
+        "path": str(path),
+        "fmi_version": md.fmiVersion,
+        "model_name": md.modelName,
+        "interfaces": interfaces,
+        "platforms": platforms,
+        "runs_here": here in platforms,
+        "variables": groups,
+        "n_variables": len(md.modelVariables),
+        "n_states": len(md.derivatives),
+        "problems": problems,
+        "valid": not problems,
+    }

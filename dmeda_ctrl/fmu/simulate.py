@@ -54,10 +54,17 @@ def _complete_inputs(table: np.ndarray, md: Any) -> np.ndarray:
     return full
 
 
-def simulate_with_fmpy(path: str | os.PathLike[str], duration: float | None = None,
-                       step: float | None = None, solver: str = "CVode", tolerance: float = 1e-8,
-                       start_values: Mapping[str, float] | None = None, input=None,
-                       output=None, interface: str = "auto") -> np.ndarray:
+def simulate_with_fmpy(
+    path: str | os.PathLike[str],
+    duration: float | None = None,
+    step: float | None = None,
+    solver: str = "CVode",
+    tolerance: float = 1e-8,
+    start_values: Mapping[str, float] | None = None,
+    input=None,
+    output=None,
+    interface: str = "auto",
+) -> np.ndarray:
     """Simulate an FMU with FMPy and return its result table (structured array).
 
     Parameters
@@ -113,11 +120,20 @@ def simulate_with_fmpy(path: str | os.PathLike[str], duration: float | None = No
 
         try:
             return fmpy.simulate_fmu(
-                str(handle.directory), model_description=md, start_time=t0, stop_time=stop,
-                solver=solver, step_size=step if handle.interface == "ME" and solver == "Euler" else None,
-                relative_tolerance=tolerance, output_interval=step,
+                str(handle.directory),
+                model_description=md,
+                start_time=t0,
+                stop_time=stop,
+                solver=solver,
+                step_size=step if handle.interface == "ME" and solver == "Euler" else None,
+                relative_tolerance=tolerance,
+                output_interval=step,
                 fmi_type="ModelExchange" if handle.interface == "ME" else "CoSimulation",
-                start_values=starts, input=input, output=output, logger=logger)
+                start_values=starts,
+                input=input,
+                output=output,
+                logger=logger,
+            )
         except FMUInputError:
             raise
         except Exception as exc:  # noqa: BLE001 - FMPy raises bare Exceptions

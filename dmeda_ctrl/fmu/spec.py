@@ -21,8 +21,15 @@ import casadi as ca
 from dmeda_ctrl.config import RobotParameters
 from dmeda_ctrl.errors import ModelError
 
-__all__ = ["FMUVariable", "ModelSpec", "model_spec", "plant_spec", "closed_loop_spec",
-           "PLANT_INPUT_NAMES", "CLOSED_LOOP_OUTPUT_NAMES"]
+__all__ = [
+    "FMUVariable",
+    "ModelSpec",
+    "model_spec",
+    "plant_spec",
+    "closed_loop_spec",
+    "PLANT_INPUT_NAMES",
+    "CLOSED_LOOP_OUTPUT_NAMES",
+]
 
 #: Inputs of the plant FMU: the wheel torques, then the exogenous disturbances (default 0).
 PLANT_INPUT_NAMES = ("tau_r", "tau_l", "force_x", "force_y", "force_theta", "accel_v", "accel_omega")
@@ -105,8 +112,10 @@ class ModelSpec:
         sizes = [f.size1_in(i) * f.size2_in(i) for i in range(f.n_in())]
         want = [1, len(self.states), len(self.inputs), len(self.parameters)]
         if f.n_in() != 4 or sizes != want:
-            raise ModelError(f"model function must take (t[1], x[{want[1]}], u[{want[2]}], p[{want[3]}]), "
-                             f"got inputs of sizes {sizes}")
+            raise ModelError(
+                f"model function must take (t[1], x[{want[1]}], u[{want[2]}], p[{want[3]}]), "
+                f"got inputs of sizes {sizes}"
+            )
         if f.n_out() != 2 or f.numel_out(0) != len(self.states) or f.numel_out(1) != len(self.outputs):
             raise ModelError(f"model function must return (xdot[{len(self.states)}], y[{len(self.outputs)}])")
 
@@ -148,24 +157,46 @@ class ModelSpec:
     def start_vector(self) -> list[float]:
         """Start values of the whole value array, indexed by value reference."""
         values = [0.0] * self.n_values
-        for base, group in ((self.vr_states, self.states), (self.vr_inputs, self.inputs),
-                            (self.vr_parameters, self.parameters)):
+        for base, group in (
+            (self.vr_states, self.states),
+            (self.vr_inputs, self.inputs),
+            (self.vr_parameters, self.parameters),
+        ):
             for i, v in enumerate(group):
                 values[base + i] = float(v.start)
         return values
 
 
-def model_spec(identifier: str, description: str, states, inputs, parameters, outputs,
-               function: ca.Function, stop_time: float = 10.0, start_time: float = 0.0) -> ModelSpec:
+def model_spec(
+    identifier: str,
+    description: str,
+    states,
+    inputs,
+    parameters,
+    outputs,
+    function: ca.Function,
+    stop_time: float = 10.0,
+    start_time: float = 0.0,
+) -> ModelSpec:
     """Build a :class:`ModelSpec` from ``(name, start, description)`` tuples or FMUVariables."""
+
     def conv(items):
         return tuple(v if isinstance(v, FMUVariable) else FMUVariable(*v) for v in items)
-    return ModelSpec(identifier, description, conv(states), conv(inputs), conv(parameters),
-                     conv(outputs), function, stop_time, start_time)
+
+    return ModelSpec(
+        identifier,
+        description,
+        conv(states),
+        conv(inputs),
+        conv(parameters),
+        conv(outputs),
+        function,
+        stop_time,
+        start_time,
+    )
 
 
-def plant_spec(params: RobotParameters | None = None,
-               initial_state=(0.0, 0.0, 0.0, 0.0, 0.0)) -> ModelSpec:
+def plant_spec(params: RobotParameters | None = None, initial_state=(0.0, 0.0, 0.0, 0.0, 0.0)) -> ModelSpec:
     """The plant of DESIGN.md §3/§9 as a :class:`ModelSpec`.
 
     Inputs ``tau_r``, ``tau_l`` and the exogenous disturbances of
@@ -186,42 +217,72 @@ def plant_spec(params: RobotParameters | None = None,
     f = ca.Function("dmeda_eval", [t, x, u, p], [xdot, ca.SX(0, 1)], ["t", "x", "u", "p"], ["xdot", "y"])
     d = _PLANT_DESCRIPTIONS
     return model_spec(
-        "dmeda_robot", "Differential-drive inspection robot plant (dmeda_ctrl, DESIGN.md section 3)",
+        "dmeda_robot",
+        "Differential-drive inspection robot plant (dmeda_ctrl, DESIGN.md section 3)",
         [(n, float(s), d[n]) for n, s in zip(STATE_NAMES, initial_state)],
         [(n, 0.0, d[n]) for n in PLANT_INPUT_NAMES],
         [(n, float(v), d[n]) for n, v in zip(RobotParameters.PARAMETER_NAMES, params.as_vector())],
-        [], f)
+        [],
+        f,
+    )
 
 
 #: Calculated outputs of the closed-loop FMU (the states, incl. z2_v/z2_omega, are outputs too).
 CLOSED_LOOP_OUTPUT_NAMES = (
-    "x_r", "y_r", "theta_r", "v_r", "omega_r", "position_error", "e_x", "e_y", "e_theta",
-    "v_c", "omega_c", "tau_r", "tau_l", "xt_v", "xt_omega",
-    "disturbance_estimate_error_v", "disturbance_estimate_error_omega")
+    "x_r",
+    "y_r",
+    "theta_r",
+    "v_r",
+    "omega_r",
+    "position_error",
+    "e_x",
+    "e_y",
+    "e_theta",
+    "v_c",
+    "omega_c",
+    "tau_r",
+    "tau_l",
+    "xt_v",
+    "xt_omega",
+    "disturbance_estimate_error_v",
+    "disturbance_estimate_error_omega",
+)
 
 _CL_DESCRIPTIONS = {
-    "z1_v": "ESO estimate of v [m/s]", "z1_omega": "ESO estimate of omega [rad/s]",
+    "z1_v": "ESO estimate of v [m/s]",
+    "z1_omega": "ESO estimate of omega [rad/s]",
     "z2_v": "ESO estimate of the lumped disturbance on v [m/s2]",
     "z2_omega": "ESO estimate of the lumped disturbance on omega [rad/s2]",
-    "x_r": "reference x [m]", "y_r": "reference y [m]", "theta_r": "reference heading [rad]",
-    "v_r": "reference forward velocity [m/s]", "omega_r": "reference yaw rate [rad/s]",
+    "x_r": "reference x [m]",
+    "y_r": "reference y [m]",
+    "theta_r": "reference heading [rad]",
+    "v_r": "reference forward velocity [m/s]",
+    "omega_r": "reference yaw rate [rad/s]",
     "position_error": "distance between robot and reference position [m]",
     "e_x": "longitudinal tracking error in the robot frame [m]",
-    "e_y": "lateral tracking error in the robot frame [m]", "e_theta": "heading error [rad]",
-    "v_c": "kinematic velocity command [m/s]", "omega_c": "kinematic yaw-rate command [rad/s]",
-    "xt_v": "true lumped disturbance on v [m/s2]", "xt_omega": "true lumped disturbance on omega [rad/s2]",
+    "e_y": "lateral tracking error in the robot frame [m]",
+    "e_theta": "heading error [rad]",
+    "v_c": "kinematic velocity command [m/s]",
+    "omega_c": "kinematic yaw-rate command [rad/s]",
+    "xt_v": "true lumped disturbance on v [m/s2]",
+    "xt_omega": "true lumped disturbance on omega [rad/s2]",
     "disturbance_estimate_error_v": "z2_v - xt_v [m/s2]",
     "disturbance_estimate_error_omega": "z2_omega - xt_omega [rad/s2]",
-    "kx": "kinematic gain k_x [1/s]", "ky": "kinematic gain k_y [1/m2]",
-    "ktheta": "kinematic gain k_theta [1/m]", "eso_beta1": "ESO gain beta1 [1/s]",
-    "eso_beta2": "ESO gain beta2 [1/s2]", "kv": "velocity-loop gain k_v [1/s]",
+    "kx": "kinematic gain k_x [1/s]",
+    "ky": "kinematic gain k_y [1/m2]",
+    "ktheta": "kinematic gain k_theta [1/m]",
+    "eso_beta1": "ESO gain beta1 [1/s]",
+    "eso_beta2": "ESO gain beta2 [1/s2]",
+    "kv": "velocity-loop gain k_v [1/s]",
     "komega": "yaw-rate-loop gain k_omega [1/s]",
-    "tau_r": "commanded right wheel torque [N.m]", "tau_l": "commanded left wheel torque [N.m]",
+    "tau_r": "commanded right wheel torque [N.m]",
+    "tau_l": "commanded left wheel torque [N.m]",
 }
 
 
-def closed_loop_spec(loop, identifier: str = "dmeda_closed_loop", x0=None,
-                     stop_time: float | None = None) -> ModelSpec:
+def closed_loop_spec(
+    loop, identifier: str = "dmeda_closed_loop", x0=None, stop_time: float | None = None
+) -> ModelSpec:
     """The DME-DA closed loop (plant + ESO + controllers + reference) as a :class:`ModelSpec`.
 
     Parameters
@@ -256,6 +317,8 @@ def closed_loop_spec(loop, identifier: str = "dmeda_closed_loop", x0=None,
     states = [(n, float(v), d.get(n, "")) for n, v in zip(loop.state_names, x0)]
     params = [(n, float(v), d.get(n, "")) for n, v in zip(loop.parameter_names, loop.p0)]
     outputs = [(n, 0.0, d.get(n, "")) for n in CLOSED_LOOP_OUTPUT_NAMES]
-    desc = (f"DME-DA closed loop (plant + ESO + kinematic and dynamic controllers) tracking the "
-            f"'{loop.reference.name}' reference (dmeda_ctrl)")
+    desc = (
+        f"DME-DA closed loop (plant + ESO + kinematic and dynamic controllers) tracking the "
+        f"'{loop.reference.name}' reference (dmeda_ctrl)"
+    )
     return model_spec(identifier, desc, states, [], params, outputs, f, stop_time=stop, start_time=t0)

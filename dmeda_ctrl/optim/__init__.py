@@ -13,8 +13,18 @@ or, for a plain Python objective (e.g. controller-gain tuning)::
 
 from .acor import ACOR, ACOROptions
 from .anchors import CMAES, CMAESOptions, ScipyDE, ScipyDEOptions
-from .base import (ALIASES, OPTIMIZERS, OptimizeResult, Optimizer, RandomSearch, Run, Termination, minimize,
-                   optimizer, termination)
+from .base import (
+    ALIASES,
+    OPTIMIZERS,
+    Optimizer,
+    OptimizeResult,
+    RandomSearch,
+    Run,
+    Termination,
+    minimize,
+    optimizer,
+    termination,
+)
 from .demmaco import DEMMACO, DEMMACOOptions
 from .ga import GA, GAOptions
 from .problems import PROBLEMS, Problem, custom_problem, problem
@@ -22,9 +32,32 @@ from .pso import PSO, PSOOptions
 from .psoga import PSOGA, PSOGAOptions
 
 __all__ = [
-    "Problem", "problem", "custom_problem", "PROBLEMS",
-    "Optimizer", "optimizer", "OPTIMIZERS", "ALIASES", "Termination", "termination", "OptimizeResult", "Run",
-    "minimize", "RandomSearch",
-    "DEMMACO", "DEMMACOOptions", "ACOR", "ACOROptions", "PSO", "PSOOptions", "GA", "GAOptions",
-    "PSOGA", "PSOGAOptions", "ScipyDE", "ScipyDEOptions", "CMAES", "CMAESOptions",
+    "Problem",
+    "problem",
+    "custom_problem",
+    "PROBLEMS",
+    "Optimizer",
+    "optimizer",
+    "OPTIMIZERS",
+    "ALIASES",
+    "Termination",
+    "termination",
+    "OptimizeResult",
+    "Run",
+    "minimize",
+    "RandomSearch",
+    "DEMMACO",
+    "DEMMACOOptions",
+    "ACOR",
+    "ACOROptions",
+    "PSO",
+    "PSOOptions",
+    "GA",
+    "GAOptions",
+    "PSOGA",
+    "PSOGAOptions",
+    "ScipyDE",
+    "ScipyDEOptions",
+    "CMAES",
+    "CMAESOptions",
 ]

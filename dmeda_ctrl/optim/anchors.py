@@ -101,10 +101,22 @@ class ScipyDE(Optimizer):
         def callback(intermediate_result: Any) -> bool:
             return run.done()
 
-        differential_evolution(func, list(zip(p.lower, p.upper)), strategy=o.strategy, maxiter=maxiter,
-                               tol=o.tol, atol=0.0, mutation=o.mutation, recombination=o.recombination,
-                               rng=run.rng, callback=callback, polish=False, init=init,
-                               updating="deferred", vectorized=True)
+        differential_evolution(
+            func,
+            list(zip(p.lower, p.upper)),
+            strategy=o.strategy,
+            maxiter=maxiter,
+            tol=o.tol,
+            atol=0.0,
+            mutation=o.mutation,
+            recombination=o.recombination,
+            rng=run.rng,
+            callback=callback,
+            polish=False,
+            init=init,
+            updating="deferred",
+            vectorized=True,
+        )
 
 
 @dataclass(frozen=True)
@@ -165,7 +177,9 @@ class CMAES(Optimizer):
                 "bounds": [list(p.lower), list(p.upper)],
                 "randn": lambda *shape: rng.standard_normal(shape),
                 "seed": np.nan,  # do not reseed numpy's global generator
-                "verbose": -9, "verb_log": 0, "verb_disp": 0,
+                "verbose": -9,
+                "verb_log": 0,
+                "verb_disp": 0,
             }
             if math.isfinite(run.remaining):
                 opts["maxfevals"] = int(run.remaining)

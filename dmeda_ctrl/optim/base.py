@@ -23,9 +23,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from dmeda_ctrl.errors import ConfigError, PlanningError
-from dmeda_ctrl.rng import make_rng as as_generator
 from dmeda_ctrl.options import from_mapping, replace, require_int
 from dmeda_ctrl.registry import Registry
+from dmeda_ctrl.rng import make_rng as as_generator
 from dmeda_ctrl.termination import Termination, termination
 
 from .problems import Problem, custom_problem
@@ -49,8 +49,8 @@ __all__ = [
 
 def reflect_into_bounds(X: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """Reflect the rows of *X* at the box faces (then clip what is still outside)."""
-    X = np.where(X < lower, 2.0 * lower - X, X)
-    X = np.where(X > upper, 2.0 * upper - X, X)
+    X = np.where(lower > X, 2.0 * lower - X, X)
+    X = np.where(upper < X, 2.0 * upper - X, X)
     return np.clip(X, lower, upper)
 
 
@@ -100,8 +100,9 @@ class OptimizeResult:
             "x_best": [float(v) for v in self.x_best],
             "evaluations": self.evaluations,
             "iterations": self.iterations,
-            "history": [{"iteration": int(i), "evaluations": int(e), "best": float(b)}
-                        for i, e, b in self.history],
+            "history": [
+                {"iteration": int(i), "evaluations": int(e), "best": float(b)} for i, e, b in self.history
+            ],
             "time_s": self.time_s,
             "stop_reason": self.stop_reason,
         }
@@ -157,7 +158,7 @@ class Run:
         X = np.atleast_2d(np.asarray(X, dtype=float))
         if X.shape[1] != self.problem.dim:
             raise PlanningError(f"batch has {X.shape[1]} columns, problem has dim {self.problem.dim}")
-        if np.any(X < self.problem.lower - self._tol) or np.any(X > self.problem.upper + self._tol):
+        if np.any(self.problem.lower - self._tol > X) or np.any(self.problem.upper + self._tol < X):
             raise PlanningError("optimiser proposed a point outside the bounds")
         X = self.problem.clip(X)
         n = X.shape[0]
@@ -186,8 +187,9 @@ class Run:
 
     def done(self) -> bool:
         """True once a termination criterion holds (sets :attr:`stop_reason`)."""
-        reason = self.termination.reason(self.iterations, self.evaluations, self._stagnant,
-                                         time.perf_counter() - self._start, self.best_f)
+        reason = self.termination.reason(
+            self.iterations, self.evaluations, self._stagnant, time.perf_counter() - self._start, self.best_f
+        )
         if reason is None:
             return False
         self.stop_reason = reason
@@ -207,10 +209,18 @@ class Run:
         x.setflags(write=False)
         hist = np.array(self._history, dtype=float).reshape(-1, 3)
         hist.setflags(write=False)
-        return OptimizeResult(x_best=x, f_best=self.best_f, f_true=f_true, evaluations=self.evaluations,
-                              iterations=self.iterations, history=hist, algorithm=algorithm,
-                              problem=self.problem.name, time_s=time_s,
-                              stop_reason=self.stop_reason or "algorithm")
+        return OptimizeResult(
+            x_best=x,
+            f_best=self.best_f,
+            f_true=f_true,
+            evaluations=self.evaluations,
+            iterations=self.iterations,
+            history=hist,
+            algorithm=algorithm,
+            problem=self.problem.name,
+            time_s=time_s,
+            stop_reason=self.stop_reason or "algorithm",
+        )
 
 
 # --------------------------------------------------------------------------- Optimizer
@@ -234,8 +244,9 @@ class Optimizer:
                 raise ConfigError(f"{self.name} options must be a mapping or {self.Options.__name__}")
             self.options = from_mapping(self.Options, options, where=f"{self.name} options", **kwargs)
 
-    def minimize(self, problem: Problem, termination: Termination | int,
-                 seed: int | np.random.Generator | None = None) -> OptimizeResult:
+    def minimize(
+        self, problem: Problem, termination: Termination | int, seed: int | np.random.Generator | None = None
+    ) -> OptimizeResult:
         """Minimise *problem* until *termination* (an int means ``max_evaluations``).
 
         Parameters
@@ -267,8 +278,16 @@ class Optimizer:
 #: :func:`optimizer` imports on first use).
 OPTIMIZERS: Registry[type[Optimizer]] = Registry("optimizer")
 #: alternative names accepted by :func:`optimizer`.
-ALIASES: dict[str, str] = {"iaco": "acor", "aco-r": "acor", "demmaco": "de-mmaco", "psoga": "pso-ga",
-                           "cma": "cma-es", "cmaes": "cma-es", "de": "scipy-de", "pso-rrt": "pso"}
+ALIASES: dict[str, str] = {
+    "iaco": "acor",
+    "aco-r": "acor",
+    "demmaco": "de-mmaco",
+    "psoga": "pso-ga",
+    "cma": "cma-es",
+    "cmaes": "cma-es",
+    "de": "scipy-de",
+    "pso-rrt": "pso",
+}
 
 
 def register(cls: type[Optimizer]) -> type[Optimizer]:
@@ -285,8 +304,13 @@ def register(cls: type[Optimizer]) -> type[Optimizer]:
         *cls*.
     """
     aliases = [a for a, target in ALIASES.items() if target == cls.name]
-    OPTIMIZERS.register(cls.name, cls, aliases=aliases, replace=True,
-                        help=(cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else "")
+    OPTIMIZERS.register(
+        cls.name,
+        cls,
+        aliases=aliases,
+        replace=True,
+        help=(cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else "",
+    )
     return cls
 
 
@@ -310,10 +334,17 @@ def optimizer(name: str, options: Mapping[str, Any] | None = None, **kwargs: Any
     return OPTIMIZERS[name](options, **kwargs)
 
 
-def minimize(fn: Callable[..., Any], lower, upper, algorithm: str = "de-mmaco",
-             max_evaluations: int = 10_000, seed: int | np.random.Generator | None = None,
-             vectorized: bool = False, options: Mapping[str, Any] | None = None,
-             **term: Any) -> OptimizeResult:
+def minimize(
+    fn: Callable[..., Any],
+    lower,
+    upper,
+    algorithm: str = "de-mmaco",
+    max_evaluations: int = 10_000,
+    seed: int | np.random.Generator | None = None,
+    vectorized: bool = False,
+    options: Mapping[str, Any] | None = None,
+    **term: Any,
+) -> OptimizeResult:
     """Minimise a plain Python objective over a box (convenience for gain tuning).
 
     Parameters

@@ -194,7 +194,7 @@ class _Pheromone:
         C = (self.C + self.C.T) / 2.0
         ev, B = np.linalg.eigh(C)
         top = max(float(ev.max()), 1e-300)
-        ev = np.clip(ev, top / self.o.condition_max, top)          # MMAS: tau_min <= tau <= tau_max
+        ev = np.clip(ev, top / self.o.condition_max, top)  # MMAS: tau_min <= tau <= tau_max
         self.C = (B * ev) @ B.T
         self.B, self.d = B, np.sqrt(ev)
         self.invsqrtC = (B / self.d) @ B.T
@@ -214,7 +214,7 @@ class _Pheromone:
         *worst* (worst last) are the worst ants, whose steps get negative pheromone.
         """
         n, o = self.n, self.o
-        mueff = 1.0 / np.sum(w ** 2)
+        mueff = 1.0 / np.sum(w**2)
         cs = (mueff + 2.0) / (n + mueff + 5.0)
         ds = 1.0 + 2.0 * max(0.0, math.sqrt((mueff - 1.0) / (n + 1.0)) - 1.0) + cs
         cc = (4.0 + mueff / n) / (n + 4.0 + 2.0 * mueff / n)
@@ -231,14 +231,17 @@ class _Pheromone:
         hsig = np.linalg.norm(self.ps) / self.chi_n < 1.4 + 2.0 / (n + 1.0)
         self.pc = (1.0 - cc) * self.pc + hsig * math.sqrt(cc * (2.0 - cc) * mueff) * y
         rank_mu = (Y * w[:, None]).T @ Y
-        C = ((1.0 - c1 - cmu) * self.C + c1 * (np.outer(self.pc, self.pc)
-             + (not hsig) * cc * (2.0 - cc) * self.C) + cmu * rank_mu)
+        C = (
+            (1.0 - c1 - cmu) * self.C
+            + c1 * (np.outer(self.pc, self.pc) + (not hsig) * cc * (2.0 - cc) * self.C)
+            + cmu * rank_mu
+        )
         if worst is not None and worst.shape[0] and o.negative > 0:
             # negative pheromone: the worst ants' steps are evaporated (active covariance update);
             # each step is rescaled to Mahalanobis length sqrt(n) so the update stays bounded
             Yn = (worst - m_old) / self.sigma
             Zn = Yn @ self.invsqrtC
-            scale = n / np.maximum(np.sum(Zn ** 2, axis=1), 1e-300)
+            scale = n / np.maximum(np.sum(Zn**2, axis=1), 1e-300)
             wn = w[::-1][: Yn.shape[0]]
             wn = wn / wn.sum()
             C = C - o.negative * cmu * ((Yn * (wn * scale)[:, None]).T @ Yn)
@@ -271,7 +274,7 @@ class _SuccessHistory:
         if F.size == 0:
             return
         w = gain / gain.sum() if gain.sum() > 0 else np.full(gain.size, 1.0 / gain.size)
-        self.MF[self.k] = np.sum(w * F ** 2) / max(np.sum(w * F), 1e-300)
+        self.MF[self.k] = np.sum(w * F**2) / max(np.sum(w * F), 1e-300)
         self.MCR[self.k] = np.sum(w * cr)
         self.k = (self.k + 1) % self.MF.size
 
@@ -335,12 +338,18 @@ class DEMMACO(Optimizer):
             A, fA = A[keep], fA[keep]
             stagnant = 0 if fA[0] < best_before else stagnant + 1
             if stagnant >= o.stagnation or not np.all(np.isfinite(model.C)):
-                model = _Pheromone(A[0].copy(), max(model.sigma * float(np.max(model.d)), 1e-3 * float(width.mean())),
-                                   width, o, o.ants)
+                model = _Pheromone(
+                    A[0].copy(),
+                    max(model.sigma * float(np.max(model.d)), 1e-3 * float(width.mean())),
+                    width,
+                    o,
+                    o.ants,
+                )
                 stagnant = 0
 
-    def _model_ants(self, model: _Pheromone, n: int, q: float, run: Run,
-                    groups: int) -> tuple[np.ndarray, np.ndarray]:
+    def _model_ants(
+        self, model: _Pheromone, n: int, q: float, run: Run, groups: int
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Sample *n* ants from the pheromone model in ``groups`` groups, each depositing in turn."""
         p = run.problem
         groups = max(1, min(groups, n // 4))
@@ -357,8 +366,9 @@ class DEMMACO(Optimizer):
                 model.deposit(Xg[order[:mu]], kernel_weights(mu, q), Xg[finite[::-1][:mu][::-1]])
         return np.vstack(Xs), np.concatenate(fs)
 
-    def _de_trials(self, A: np.ndarray, fA: np.ndarray, n: int, t: float, hist: _SuccessHistory,
-                   run: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _de_trials(
+        self, A: np.ndarray, fA: np.ndarray, n: int, t: float, hist: _SuccessHistory, run: Run
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """DE/current-to-pbest/1/bin trial vectors from the archive."""
         o = self.options
         p = run.problem
@@ -378,8 +388,8 @@ class DEMMACO(Optimizer):
         mask[np.arange(n), rng.integers(0, d, n)] = True
         U = np.where(mask, V, A[base])
         # bound handling: midpoint between parent and violated bound
-        U = np.where(U < p.lower, (A[base] + p.lower) / 2.0, U)
-        U = np.where(U > p.upper, (A[base] + p.upper) / 2.0, U)
+        U = np.where(p.lower > U, (A[base] + p.lower) / 2.0, U)
+        U = np.where(p.upper < U, (A[base] + p.upper) / 2.0, U)
         return U, base, F, cr
 
     def _adapt_share(self, share: float, f_aco: np.ndarray, f_de: np.ndarray, threshold: float) -> float:

@@ -20,8 +20,16 @@ def tournament(f: np.ndarray, n: int, rng: np.random.Generator, size: int = 2) -
     return cand[np.arange(n), np.argmin(f[cand], axis=1)]
 
 
-def sbx(P1: np.ndarray, P2: np.ndarray, lower: np.ndarray, upper: np.ndarray, rng: np.random.Generator,
-        eta: float = 15.0, prob: float = 0.9, prob_var: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+def sbx(
+    P1: np.ndarray,
+    P2: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    rng: np.random.Generator,
+    eta: float = 15.0,
+    prob: float = 0.9,
+    prob_var: float = 0.5,
+) -> tuple[np.ndarray, np.ndarray]:
     """Bounded simulated binary crossover of parent rows *P1*, *P2*.
 
     Each pair crosses with probability *prob*; each variable with *prob_var*.
@@ -38,8 +46,11 @@ def sbx(P1: np.ndarray, P2: np.ndarray, lower: np.ndarray, upper: np.ndarray, rn
 
     def beta_q(beta: np.ndarray) -> np.ndarray:
         alpha = 2.0 - beta ** (-(eta + 1.0))
-        return np.where(u <= 1.0 / alpha, (u * alpha) ** (1.0 / (eta + 1.0)),
-                        (1.0 / np.maximum(2.0 - u * alpha, 1e-300)) ** (1.0 / (eta + 1.0)))
+        return np.where(
+            u <= 1.0 / alpha,
+            (u * alpha) ** (1.0 / (eta + 1.0)),
+            (1.0 / np.maximum(2.0 - u * alpha, 1e-300)) ** (1.0 / (eta + 1.0)),
+        )
 
     b1 = 1.0 + 2.0 * (y1 - lower) / safe
     b2 = 1.0 + 2.0 * (upper - y2) / safe
@@ -54,8 +65,14 @@ def sbx(P1: np.ndarray, P2: np.ndarray, lower: np.ndarray, upper: np.ndarray, rn
     return C1, C2
 
 
-def polynomial_mutation(X: np.ndarray, lower: np.ndarray, upper: np.ndarray, rng: np.random.Generator,
-                        eta: float = 20.0, prob: float | None = None) -> np.ndarray:
+def polynomial_mutation(
+    X: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    rng: np.random.Generator,
+    eta: float = 20.0,
+    prob: float | None = None,
+) -> np.ndarray:
     """Deb's bounded polynomial mutation; each variable mutates with *prob* (default 1/D)."""
     n, d = X.shape
     prob = 1.0 / d if prob is None else prob
@@ -67,7 +84,7 @@ def polynomial_mutation(X: np.ndarray, lower: np.ndarray, upper: np.ndarray, rng
     mp = 1.0 / (eta + 1.0)
     left = 2.0 * u + (1.0 - 2.0 * u) * (1.0 - d1) ** (eta + 1.0)
     right = 2.0 * (1.0 - u) + 2.0 * (u - 0.5) * (1.0 - d2) ** (eta + 1.0)
-    dq = np.where(u < 0.5, left ** mp - 1.0, 1.0 - right ** mp)
+    dq = np.where(u < 0.5, left**mp - 1.0, 1.0 - right**mp)
     Y = X.copy()
     Y[do] = (X + dq * width)[do]
     return np.clip(Y, lower, upper)

@@ -55,7 +55,7 @@ def schwefel12(X: np.ndarray) -> np.ndarray:
 def quartic_noiseless(X: np.ndarray) -> np.ndarray:
     """Noise-free part of De Jong's quartic: Σ_i i·x_i⁴ (i = 1..D)."""
     i = np.arange(1, X.shape[1] + 1, dtype=float)
-    return np.sum(i * X ** 4, axis=1)
+    return np.sum(i * X**4, axis=1)
 
 
 def bent_cigar(X: np.ndarray) -> np.ndarray:
@@ -70,12 +70,12 @@ def discus(X: np.ndarray) -> np.ndarray:
 
 def sphere(X: np.ndarray) -> np.ndarray:
     """Sphere Σ x_i²."""
-    return np.sum(X ** 2, axis=1)
+    return np.sum(X**2, axis=1)
 
 
 def rastrigin(X: np.ndarray) -> np.ndarray:
     """Rastrigin 10 D + Σ (x_i² − 10 cos 2πx_i)."""
-    return 10.0 * X.shape[1] + np.sum(X ** 2 - 10.0 * np.cos(2.0 * np.pi * X), axis=1)
+    return 10.0 * X.shape[1] + np.sum(X**2 - 10.0 * np.cos(2.0 * np.pi * X), axis=1)
 
 
 def rosenbrock(X: np.ndarray) -> np.ndarray:
@@ -86,7 +86,7 @@ def rosenbrock(X: np.ndarray) -> np.ndarray:
 def ackley(X: np.ndarray) -> np.ndarray:
     """Ackley −20 exp(−0.2 √(mean x²)) − exp(mean cos 2πx) + 20 + e."""
     d = X.shape[1]
-    a = -20.0 * np.exp(-0.2 * np.sqrt(np.sum(X ** 2, axis=1) / d))
+    a = -20.0 * np.exp(-0.2 * np.sqrt(np.sum(X**2, axis=1) / d))
     b = -np.exp(np.sum(np.cos(2.0 * np.pi * X), axis=1) / d)
     return a + b + 20.0 + np.e
 
@@ -94,6 +94,7 @@ def ackley(X: np.ndarray) -> np.ndarray:
 def _deterministic(fn: Callable[[np.ndarray], np.ndarray]) -> Objective:
     def objective(X: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         return fn(X)
+
     objective.__name__ = fn.__name__
     return objective
 
@@ -162,8 +163,9 @@ class Problem:
         X = np.atleast_2d(np.asarray(X, dtype=float))
         f = np.asarray(self.objective(X, rng), dtype=float).reshape(-1)
         if f.shape[0] != X.shape[0]:
-            raise ConfigError(f"problem {self.name!r}: objective returned {f.shape[0]} values "
-                              f"for {X.shape[0]} points")
+            raise ConfigError(
+                f"problem {self.name!r}: objective returned {f.shape[0]} values for {X.shape[0]} points"
+            )
         return f
 
     def true_value(self, x: np.ndarray) -> float:
@@ -228,12 +230,26 @@ def problem(name: str, dim: int) -> Problem:
         raise ConfigError("rosenbrock needs dim >= 2")
     spec = PROBLEMS[key]
     objective = _quartic if key == "quartic" else _deterministic(spec.fn)
-    return Problem(name=key, dim=int(dim), lower=np.full(dim, spec.lower), upper=np.full(dim, spec.upper),
-                   objective=objective, noisy=spec.noisy, noiseless=spec.fn, optimum=0.0)
+    return Problem(
+        name=key,
+        dim=int(dim),
+        lower=np.full(dim, spec.lower),
+        upper=np.full(dim, spec.upper),
+        objective=objective,
+        noisy=spec.noisy,
+        noiseless=spec.fn,
+        optimum=0.0,
+    )
 
 
-def custom_problem(fn: Callable[..., float], lower, upper, name: str = "custom",
-                   vectorized: bool = False, noisy: bool = False) -> Problem:
+def custom_problem(
+    fn: Callable[..., float],
+    lower,
+    upper,
+    name: str = "custom",
+    vectorized: bool = False,
+    noisy: bool = False,
+) -> Problem:
     """Wrap a user objective (e.g. a controller-tuning cost) as a :class:`Problem`.
 
     Parameters
@@ -258,11 +274,21 @@ def custom_problem(fn: Callable[..., float], lower, upper, name: str = "custom",
     if not callable(fn):
         raise ConfigError("objective must be callable")
     if vectorized:
+
         def objective(X: np.ndarray, rng: np.random.Generator) -> np.ndarray:
             return np.asarray(fn(X), dtype=float).reshape(-1)
     else:
+
         def objective(X: np.ndarray, rng: np.random.Generator) -> np.ndarray:
             return np.array([float(fn(x)) for x in X], dtype=float)
+
     noiseless = None if noisy else (lambda X: objective(X, None))  # type: ignore[arg-type]
-    return Problem(name=name, dim=lower.size, lower=lower, upper=upper, objective=objective,
-                   noisy=noisy, noiseless=noiseless)
+    return Problem(
+        name=name,
+        dim=lower.size,
+        lower=lower,
+        upper=upper,
+        objective=objective,
+        noisy=noisy,
+        noiseless=noiseless,
+    )

@@ -101,7 +101,7 @@ def pso_step(s: SwarmState, run: Run, opts: PSOOptions, progress: float) -> None
     vmax = opts.v_max * (p.upper - p.lower)
     s.V = np.clip(w * s.V + c1 * r1 * (s.P - s.X) + c2 * r2 * (g - s.X), -vmax, vmax)
     X = s.X + s.V
-    out = (X < p.lower) | (X > p.upper)
+    out = (p.lower > X) | (p.upper < X)
     s.V[out] = 0.0
     s.X = np.clip(X, p.lower, p.upper)
     m = run.batch(n)
@@ -141,4 +141,3 @@ class PSO(Optimizer):
         while not run.done():
             pso_step(s, run, self.options, progress_of(run))
             run.next_iteration()
-

@@ -1,0 +1,180 @@
+"""The public API is typed and documented (numpydoc Parameters/Returns sections).
+
+Every name in a module's ``__all__`` that is a function or class defined in that module is
+checked: every parameter is annotated and listed under ``Parameters``; a function that
+returns something has a ``Returns`` (or ``Yields``) section; public methods of public classes
+likewise.  Modules still to be converted are listed in :data:`PENDING`; the list only shrinks.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import pkgutil
+import warnings
+
+import pytest
+from numpydoc.docscrape import FunctionDoc
+
+#: Modules whose public API is not yet fully documented (remove a module once it passes).
+PENDING: frozenset[str] = frozenset(
+    {
+        "dmeda_ctrl._lazy",
+        "dmeda_ctrl.analysis.error_models",
+        "dmeda_ctrl.analysis.frequency",
+        "dmeda_ctrl.analysis.linearise",
+        "dmeda_ctrl.analysis.loops",
+        "dmeda_ctrl.analysis.observer",
+        "dmeda_ctrl.analysis.observer_sim",
+        "dmeda_ctrl.analysis.report",
+        "dmeda_ctrl.analysis.stability",
+        "dmeda_ctrl.bench.continuous",
+        "dmeda_ctrl.bench.control",
+        "dmeda_ctrl.bench.exp_control",
+        "dmeda_ctrl.bench.exp_planning",
+        "dmeda_ctrl.bench.experiments",
+        "dmeda_ctrl.bench.figures",
+        "dmeda_ctrl.bench.planning",
+        "dmeda_ctrl.bench.report",
+        "dmeda_ctrl.bench.results",
+        "dmeda_ctrl.bench.runner",
+        "dmeda_ctrl.bench.tuning",
+        "dmeda_ctrl.cli",
+        "dmeda_ctrl.commands",
+        "dmeda_ctrl.commands.bench",
+        "dmeda_ctrl.commands.fmu",
+        "dmeda_ctrl.commands.optimize",
+        "dmeda_ctrl.config",
+        "dmeda_ctrl.demo.analysis",
+        "dmeda_ctrl.demo.context",
+        "dmeda_ctrl.demo.fmu",
+        "dmeda_ctrl.demo.pipeline",
+        "dmeda_ctrl.demo.plan",
+        "dmeda_ctrl.demo.track",
+        "dmeda_ctrl.errors",
+        "dmeda_ctrl.fmu.adapter",
+        "dmeda_ctrl.fmu.benchmark",
+        "dmeda_ctrl.fmu.build",
+        "dmeda_ctrl.fmu.compare",
+        "dmeda_ctrl.fmu.description",
+        "dmeda_ctrl.fmu.export",
+        "dmeda_ctrl.fmu.master",
+        "dmeda_ctrl.fmu.reader",
+        "dmeda_ctrl.fmu.simulate",
+        "dmeda_ctrl.fmu.spec",
+        "dmeda_ctrl.io",
+        "dmeda_ctrl.models.baselines",
+        "dmeda_ctrl.models.benchmark",
+        "dmeda_ctrl.models.closed_loop",
+        "dmeda_ctrl.models.compiled",
+        "dmeda_ctrl.models.derivation",
+        "dmeda_ctrl.models.disturbance",
+        "dmeda_ctrl.models.dynamic",
+        "dmeda_ctrl.models.eso",
+        "dmeda_ctrl.models.kinematic",
+        "dmeda_ctrl.models.metrics",
+        "dmeda_ctrl.models.plant",
+        "dmeda_ctrl.models.plots",
+        "dmeda_ctrl.models.reference",
+        "dmeda_ctrl.models.results",
+        "dmeda_ctrl.models.simulate",
+        "dmeda_ctrl.models.velocity",
+        "dmeda_ctrl.optim.acor",
+        "dmeda_ctrl.optim.base",
+        "dmeda_ctrl.optim.ga",
+        "dmeda_ctrl.optim.operators",
+        "dmeda_ctrl.optim.problems",
+        "dmeda_ctrl.optim.pso",
+        "dmeda_ctrl.options",
+        "dmeda_ctrl.planners.antwalk",
+        "dmeda_ctrl.planners.astar",
+        "dmeda_ctrl.planners.base",
+        "dmeda_ctrl.planners.benchmark",
+        "dmeda_ctrl.planners.grid",
+        "dmeda_ctrl.planners.mapio",
+        "dmeda_ctrl.planners.mmas",
+        "dmeda_ctrl.planners.plot",
+        "dmeda_ctrl.planners.postprocess",
+        "dmeda_ctrl.planners.replanning",
+        "dmeda_ctrl.planners.trajectory",
+        "dmeda_ctrl.rng",
+    }
+)
+
+
+def _modules() -> list[str]:
+    # walk each library package from its own __path__: in a source checkout models/,
+    # planners/ and analysis/ are mapped into dmeda_ctrl by the installer, not nested in it
+    names = {"dmeda_ctrl"}
+    for pkg in ("dmeda_ctrl", "dmeda_ctrl.models", "dmeda_ctrl.planners", "dmeda_ctrl.analysis"):
+        package = importlib.import_module(pkg)
+        names.add(pkg)
+        for info in pkgutil.walk_packages(package.__path__, f"{pkg}."):
+            if not info.name.endswith("__main__"):
+                names.add(info.name)
+    return sorted(names)
+
+
+def _own(module, obj) -> bool:
+    return getattr(obj, "__module__", None) == module.__name__
+
+
+def _callables(module):
+    for name in getattr(module, "__all__", ()):
+        obj = getattr(module, name, None)
+        if inspect.isfunction(obj) and _own(module, obj):
+            yield name, obj
+        elif inspect.isclass(obj) and _own(module, obj):
+            for attr, member in vars(obj).items():
+                if attr.startswith("_") or not inspect.isfunction(member):
+                    continue
+                yield f"{name}.{attr}", member
+
+
+def _problems(qualname: str, fn) -> list[str]:
+    out = []
+    sig = inspect.signature(fn)
+    params = [p for p in sig.parameters.values() if p.name not in ("self", "cls")]
+    for p in params:
+        if p.annotation is inspect.Parameter.empty:
+            out.append(f"{qualname}: parameter {p.name!r} has no type annotation")
+    if sig.return_annotation is inspect.Signature.empty:
+        out.append(f"{qualname}: no return annotation")
+    if not fn.__doc__:
+        return out + [f"{qualname}: no docstring"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        doc = FunctionDoc(fn)
+    documented = set()
+    for entry in doc["Parameters"] + doc["Other Parameters"]:
+        for part in entry.name.replace("*", "").split(","):
+            documented.add(part.strip())
+    missing = [p.name for p in params if p.name not in documented]
+    if missing:
+        out.append(f"{qualname}: parameters not documented: {', '.join(missing)}")
+    returns_something = sig.return_annotation not in (None, "None", inspect.Signature.empty)
+    if (
+        returns_something
+        and not (doc["Returns"] or doc["Yields"])
+        and not isinstance(inspect.getattr_static(fn, "__wrapped__", None), property)
+    ):
+        out.append(f"{qualname}: no Returns section")
+    return out
+
+
+MODULES = _modules()
+
+
+@pytest.mark.parametrize("module_name", MODULES)
+def test_public_api_is_typed_and_documented(module_name):
+    module = importlib.import_module(module_name)
+    problems = [p for name, fn in _callables(module) for p in _problems(f"{module_name}.{name}", fn)]
+    if module_name in PENDING:
+        if not problems:
+            pytest.fail(f"{module_name} passes now: remove it from PENDING")
+        pytest.xfail(f"{len(problems)} gaps left, e.g. {problems[0]}")
+    assert not problems, "\n".join(problems)
+
+
+def test_pending_names_real_modules():
+    assert set(MODULES) >= PENDING, sorted(PENDING - set(MODULES))
