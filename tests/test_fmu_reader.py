@@ -46,7 +46,7 @@ def test_missing_file(tmp_path):
 
 
 def test_directory_is_not_an_fmu(tmp_path):
-    with pytest.raises(FMUInputError, match="FMU path is not a file"):
+    with pytest.raises(FMUInputError, match="FMU path is not a regular file"):
         open_fmu(tmp_path)
 
 
@@ -156,3 +156,95 @@ def test_inspect_reports_structure():
     assert info["interfaces"] == ["ModelExchange"] and info["runs_here"]
     assert "z2_v" in info["variables"]["output"] and "position_error" in info["variables"]["output"]
     assert "kv" in info["variables"]["parameter"] and info["n_states"] == 9
+
+
+def _binary_offsets(path: Path) -> tuple[int, int]:
+    """Start offset and size of the compressed data of the FMU's shared library."""
+    with zipfile.ZipFile(path) as zf:
+        info = next(i for i in zf.infolist() if i.filename.endswith(".so"))
+    raw = path.read_bytes()
+    name_len = int.from_bytes(raw[info.header_offset + 26 : info.header_offset + 28], "little")
+    extra_len = int.from_bytes(raw[info.header_offset + 28 : info.header_offset + 30], "little")
+    return info.header_offset + 30 + name_len + extra_len, info.compress_size
+
+
+def test_corruption_at_many_offsets_is_a_bad_fmu(tmp_path):
+    """Damage the deflated binary at 40 offsets: always FMUInputError (never zlib.error), nothing left."""
+    src = cache.plant_fmu(2)
+    start, size = _binary_offsets(src)
+    data = src.read_bytes()
+    work = tmp_path / "work"
+    work.mkdir()
+    kinds = set()
+    for k, offset in enumerate(range(start, start + size, max(size // 40, 1))):
+        raw = bytearray(data)
+        raw[offset] ^= 0x5A if k % 2 else 0xFF
+        dst = tmp_path / f"c{k}.fmu"
+        dst.write_bytes(bytes(raw))
+        with pytest.raises(FMUInputError, match=rf"c{k}.fmu: corrupt FMU archive \(") as err:
+            open_fmu(dst, workdir=work)
+        kinds.add(str(err.value).split("(")[1].split(":")[0])
+        with pytest.raises(FMUInputError, match="corrupt FMU archive"):
+            inspect_fmu(dst)
+    assert k >= 39
+    assert not list(work.iterdir())
+    assert kinds == {"zlib.error", "zipfile.BadZipFile"}  # inflate errors and CRC mismatches
+
+
+def test_validate_checks_crcs(tmp_path):
+    """A member whose data and CRC disagree (stored, so it inflates fine) is not 'valid'."""
+    src = cache.plant_fmu(2)
+    dst = tmp_path / "crc.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_STORED) as zout:
+        for info in zin.infolist():
+            zout.writestr(info.filename, zin.read(info.filename))
+        zout.writestr("resources/data.txt", b"A" * 4096)
+    raw = bytearray(dst.read_bytes())
+    pos = raw.rfind(b"A" * 4096)
+    raw[pos + 100] = ord("B")
+    dst.write_bytes(bytes(raw))
+    with pytest.raises(
+        FMUInputError, match=r"crc.fmu: corrupt FMU archive \(CRC mismatch in member 'resources/data.txt'\)"
+    ):
+        inspect_fmu(dst)
+    with pytest.raises(FMUInputError, match="crc.fmu: corrupt FMU archive .*CRC"):
+        open_fmu(dst, workdir=tmp_path)
+    assert [p.name for p in tmp_path.iterdir()] == ["crc.fmu"]
+
+
+def test_zip_bomb_is_refused_before_extraction(tmp_path, monkeypatch):
+    """A small archive that inflates far beyond its size: LimitError naming the limit, nothing extracted."""
+    from dmeda_ctrl.errors import LimitError
+
+    bomb = _rewrite(
+        cache.plant_fmu(2), tmp_path / "bomb.fmu", extra=[("resources/zeros.bin", bytes(8 << 20))]
+    )
+    assert bomb.stat().st_size < 1 << 20
+    work = tmp_path / "work"
+    work.mkdir()
+    with pytest.raises(
+        LimitError, match=r"bomb.fmu: member 'resources/zeros.bin' \(compression ratio\).*DMEDA_MAX_FMU_RATIO"
+    ):
+        open_fmu(bomb, workdir=work)
+    with pytest.raises(LimitError, match="DMEDA_MAX_FMU_RATIO"):
+        inspect_fmu(bomb)
+    monkeypatch.setenv("DMEDA_MAX_FMU_RATIO", "1e6")
+    monkeypatch.setenv("DMEDA_MAX_FMU_BYTES", str(4 << 20))
+    with pytest.raises(
+        LimitError, match=r"bomb.fmu: extracting .* more than the limit of .*DMEDA_MAX_FMU_BYTES"
+    ):
+        open_fmu(bomb, workdir=work)
+    assert not list(work.iterdir())
+    monkeypatch.setenv("DMEDA_MAX_FMU_BYTES", str(64 << 20))
+    with open_fmu(bomb, workdir=work) as h:  # within raised limits it opens
+        assert (h.directory / "resources" / "zeros.bin").stat().st_size == 8 << 20
+
+
+def test_extraction_folder_names_the_process(tmp_path):
+    import os
+
+    from dmeda_ctrl.fmu.reader import TEMP_PREFIX
+
+    with open_fmu(cache.plant_fmu(2), workdir=tmp_path) as h:
+        assert h.directory.parent.name.startswith(f"{TEMP_PREFIX}{os.getpid()}_")
+        assert TEMP_PREFIX == "dmeda_fmu_"

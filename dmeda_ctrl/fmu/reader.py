@@ -6,23 +6,65 @@ binary for this platform and one lacking required variables, each with a one-lin
 :class:`~dmeda_ctrl.errors.FMUInputError`. The archive is extracted into a temporary
 folder which is renamed into place only when complete; :meth:`FMUHandle.close` (or leaving
 the ``with`` block) removes it.
+
+Before anything is extracted or decompressed the archive's declared sizes are checked
+against the named limits ``fmu_bytes`` (total uncompressed content) and ``fmu_ratio``
+(uncompressed / compressed size of one member larger than :data:`RATIO_MIN_BYTES`), so a
+zip bomb is refused without being inflated; Python's ``zipfile`` never inflates a member
+beyond its declared size, and the CRC of every member is checked while it is read. Any
+archive decoding error (bad zip structure, CRC mismatch, ``zlib.error``, an unsupported
+compression method, an encrypted member, a truncated stream) is answered as a bad FMU.
+
+Extraction folders are named ``dmeda_fmu_<pid>_*`` in the temp folder (:data:`TEMP_PREFIX`),
+so a folder left by a killed process can be recognised by its process id.
 """
 
 from __future__ import annotations
 
 import contextlib
+import lzma
 import os
 import shutil
 import tempfile
 import zipfile
+import zlib
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from dmeda_ctrl.errors import FMUInputError
+from dmeda_ctrl.errors import FMUInputError, LimitError
+from dmeda_ctrl.limits import check_limit
 
-__all__ = ["FMUHandle", "open_fmu", "inspect_fmu", "check_members", "require_variables"]
+__all__ = [
+    "FMUHandle",
+    "open_fmu",
+    "inspect_fmu",
+    "check_members",
+    "check_archive_sizes",
+    "require_variables",
+    "TEMP_PREFIX",
+    "RATIO_MIN_BYTES",
+]
+
+#: Prefix of extraction folders in the temp folder: ``dmeda_fmu_<pid>_``.
+TEMP_PREFIX = "dmeda_fmu_"
+#: Members smaller than this are not subject to the compression-ratio limit (a small,
+#: highly compressible XML file is no bomb; its size counts towards ``fmu_bytes``).
+RATIO_MIN_BYTES = 1 << 20
+#: Errors the zip reader raises on a damaged archive (besides its own BadZipFile).
+_DECODE_ERRORS: tuple[type[BaseException], ...] = (
+    zipfile.BadZipFile,
+    zipfile.LargeZipFile,
+    zlib.error,
+    lzma.LZMAError,
+    EOFError,
+    NotImplementedError,
+    RuntimeError,
+    OSError,
+    UnicodeDecodeError,
+    ValueError,
+)
 
 _INTERFACES = ("auto", "ME", "CS")
 
@@ -32,7 +74,15 @@ def _one(text: Any) -> str:
 
 
 def check_members(names: Iterable[str], source: str = "FMU") -> None:
-    """Raise :class:`FMUInputError` if any archive member name could escape the folder."""
+    """Raise :class:`FMUInputError` if any archive member name could escape the folder.
+
+    Parameters
+    ----------
+    names : iterable of str
+        Member names of the archive.
+    source : str
+        Name of the archive, for messages.
+    """
     for name in names:
         norm = name.replace("\\", "/")
         parts = PurePosixPath(norm).parts
@@ -43,16 +93,48 @@ def check_members(names: Iterable[str], source: str = "FMU") -> None:
             )
 
 
+def check_archive_sizes(zf: zipfile.ZipFile, source: str = "FMU") -> int:
+    """Check the declared member sizes against the ``fmu_bytes`` and ``fmu_ratio`` limits.
+
+    Parameters
+    ----------
+    zf : zipfile.ZipFile
+        The open archive (nothing is decompressed).
+    source : str
+        Name of the archive, for messages.
+
+    Returns
+    -------
+    int
+        Total uncompressed size [bytes].
+    """
+    infos = zf.infolist()
+    total = sum(max(int(i.file_size), 0) for i in infos)
+    check_limit("fmu_bytes", total, f"{source}: extracting {len(infos)} archive members")
+    for info in infos:
+        if info.file_size >= RATIO_MIN_BYTES:
+            ratio = info.file_size / max(int(info.compress_size), 1)
+            check_limit("fmu_ratio", ratio, f"{source}: member {info.filename!r} (compression ratio)")
+    return total
+
+
 def _read_zip(path: Path) -> zipfile.ZipFile:
     if not path.exists():
         raise FMUInputError(f"FMU file not found: {path}")
     if not path.is_file():
-        raise FMUInputError(f"FMU path is not a file: {path}")
+        raise FMUInputError(f"FMU path is not a regular file: {path}")
     try:
         zf = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError) as exc:
+    except _DECODE_ERRORS as exc:
         raise FMUInputError(f"{path.name}: not a valid FMU archive ({_one(exc)})") from None
     return zf
+
+
+def _corrupt(path: Path, exc: BaseException) -> FMUInputError:
+    kind = type(exc).__qualname__
+    if type(exc).__module__ != "builtins":
+        kind = f"{type(exc).__module__}.{kind}"
+    return FMUInputError(f"{path.name}: corrupt FMU archive ({kind}: {_one(exc)})")
 
 
 @dataclass
@@ -89,14 +171,24 @@ class FMUHandle:
         return block.modelIdentifier
 
     def vr(self, name: str) -> int:
-        """Value reference of variable *name* (FMUInputError if absent)."""
+        """Value reference of variable *name* (FMUInputError if absent).
+
+        Parameters
+        ----------
+        name : str
+            Variable name.
+
+        Returns
+        -------
+        int
+        """
         try:
             return self.variables[name].valueReference
         except KeyError:
             raise FMUInputError(f"{self.path.name}: no variable named {name!r}") from None
 
     def close(self) -> None:
-        """Delete the extraction folder."""
+        """Delete the extraction folder (idempotent)."""
         if self._root is not None:
             shutil.rmtree(self._root, ignore_errors=True)
             self._root = None
@@ -146,10 +238,32 @@ def _model_description(zf: zipfile.ZipFile, path: Path) -> Any:
 
 
 def require_variables(handle: FMUHandle, names: Iterable[str]) -> None:
-    """Raise :class:`FMUInputError` naming every variable of *names* the FMU lacks."""
+    """Raise :class:`FMUInputError` naming every variable of *names* the FMU lacks.
+
+    Parameters
+    ----------
+    handle : FMUHandle
+        The opened FMU.
+    names : iterable of str
+        Variable names the caller needs.
+    """
     missing = [n for n in names if n not in handle.variables]
     if missing:
         raise FMUInputError(f"{handle.path.name}: missing expected variable(s) {', '.join(missing)}")
+
+
+def _extract(zf: zipfile.ZipFile, workdir: str | os.PathLike[str] | None) -> tuple[Path, Path]:
+    """Extract all members (CRCs checked while reading) into a fresh folder; all or nothing."""
+    root = Path(tempfile.mkdtemp(prefix=f"{TEMP_PREFIX}{os.getpid()}_", dir=workdir))
+    try:
+        partial = root / "partial"
+        zf.extractall(partial)
+        final = root / "fmu"
+        os.replace(partial, final)
+    except BaseException:
+        shutil.rmtree(root, ignore_errors=True)
+        raise
+    return root, final
 
 
 def open_fmu(
@@ -181,6 +295,7 @@ def open_fmu(
         try:
             names = zf.namelist()
             check_members(names, path.name)
+            check_archive_sizes(zf, path.name)
             md = _model_description(zf, path)
             iface = _select_interface(md, interface, path.name)
             binary = _binary_member(md, iface)
@@ -190,17 +305,11 @@ def open_fmu(
             missing = [n for n in required if n not in variables]
             if missing:
                 raise FMUInputError(f"{path.name}: missing expected variable(s) {', '.join(missing)}")
-            root = Path(tempfile.mkdtemp(prefix="dmeda_fmu_", dir=workdir))
-            try:
-                partial = root / "partial"
-                zf.extractall(partial)
-                final = root / "fmu"
-                os.replace(partial, final)
-            except BaseException:
-                shutil.rmtree(root, ignore_errors=True)
-                raise
-        except (zipfile.BadZipFile, EOFError, zipfile.LargeZipFile) as exc:
-            raise FMUInputError(f"{path.name}: corrupt FMU archive ({_one(exc)})") from None
+            root, final = _extract(zf, workdir)
+        except (FMUInputError, LimitError):
+            raise
+        except _DECODE_ERRORS as exc:
+            raise _corrupt(path, exc) from None
     return FMUHandle(
         path=path,
         directory=final,
@@ -215,7 +324,26 @@ def open_fmu(
 def inspect_fmu(path: str | os.PathLike[str], validate: bool = True) -> dict[str, Any]:
     """Summary of an FMU without extracting it: version, interfaces, variables, problems.
 
-    Raises :class:`FMUInputError` for a missing, corrupt or unsafe archive.
+    The archive's sizes are checked against the FMU limits and, with *validate*, every
+    member's CRC is verified and ``fmpy.validation.validate_fmu`` is run.
+
+    Parameters
+    ----------
+    path : path
+        The ``.fmu`` archive.
+    validate : bool
+        Check CRCs and run FMPy's validation.
+
+    Returns
+    -------
+    dict
+        ``fmi_version``, ``interfaces``, ``platforms``, ``runs_here``, ``variables`` by
+        causality, ``n_states``, ``problems`` and ``valid``.
+
+    Raises
+    ------
+    FMUInputError
+        For a missing, corrupt or unsafe archive.
     """
     import fmpy
 
@@ -224,11 +352,16 @@ def inspect_fmu(path: str | os.PathLike[str], validate: bool = True) -> dict[str
         try:
             names = zf.namelist()
             check_members(names, path.name)
+            check_archive_sizes(zf, path.name)
             md = _model_description(zf, path)
             if validate:
-                zf.testzip()
-        except (zipfile.BadZipFile, EOFError) as exc:
-            raise FMUInputError(f"{path.name}: corrupt FMU archive ({_one(exc)})") from None
+                bad = zf.testzip()
+                if bad is not None:
+                    raise FMUInputError(f"{path.name}: corrupt FMU archive (CRC mismatch in member {bad!r})")
+        except (FMUInputError, LimitError):
+            raise
+        except _DECODE_ERRORS as exc:
+            raise _corrupt(path, exc) from None
     interfaces = [
         k
         for k, b in (("ModelExchange", md.modelExchange), ("CoSimulation", md.coSimulation))
