@@ -1,18 +1,18 @@
-"""Co-simulation master: the DME-DA controller and ESO in Python driving a plant FMU.
+"""Co-simulation of the DME-DA controller with a plant FMU (a two-block :class:`~.system.System`).
 
 The controller side is the closed loop's own CasADi model
 (:attr:`~dmeda_ctrl.models.closed_loop.ClosedLoop.core`: kinematic law, its exact rate,
-dynamic controller with ESO compensation, ESO); the plant is any FMU with the robot's
-inputs and outputs, driven through FMPy's low-level API at a fixed communication step h.
+dynamic controller with ESO compensation, ESO), cut out by :func:`controller_function`
+and used as a native block; the plant is any FMU with the robot's inputs and outputs.
 
 Coupling
 --------
 ``"zoh"`` (default; the only choice for Co-Simulation FMUs)
     Sampled-data loop: at each communication point t_k the master reads the plant
     outputs, evaluates the controller, holds the torques over [t_k, t_k + h] and advances
-    the plant — by ``doStep`` (CS) or by a master-side RK4 on the FMU's derivatives (ME).
-    The controller states (ESO) advance by forward Euler with the same h. Difference to the
-    continuous closed loop: O(h).
+    the plant — by ``doStep`` (CS) or by the master's ME solver (RK4 sub-steps or CVODE,
+    events handled). The controller states (ESO) advance by one RK4 step with the
+    measurement held. Difference to the continuous closed loop: O(h).
 ``"stage"`` (Model Exchange only)
     Monolithic RK4 over (FMU states, controller states) with the controller evaluated at
     every RK4 stage: agrees with the native RK4 closed loop to round-off.
@@ -24,24 +24,30 @@ FMUs with other names can be driven: ``mapping={"x": "pos_x", "tau_r": "torque_r
 from __future__ import annotations
 
 import difflib
-import math
 import os
-import time
 from collections.abc import Mapping
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from dmeda_ctrl.errors import FMUInputError, ModelError, SimulationError
-from dmeda_ctrl.models.evaluate import BufferedFunction
-from dmeda_ctrl.models.integrators import rk4_numeric
+from dmeda_ctrl.errors import DivergenceError, FMUInputError, ModelError
 from dmeda_ctrl.models.results import SimulationResult, assemble_result
 from dmeda_ctrl.options import require_positive
 
-from .adapter import FMUAdapter
-from .reader import open_fmu
+from .blocks import FMUBlock, SignalBlock, controller_block
+from .system import System, SystemOptions, SystemResult
 
-__all__ = ["CANONICAL_NAMES", "COUPLINGS", "cosimulate", "controller_function", "resolve_mapping"]
+__all__ = [
+    "CANONICAL_NAMES",
+    "COUPLINGS",
+    "cosimulate",
+    "controller_function",
+    "resolve_mapping",
+    "position_error_bound",
+    "check_position_error",
+    "POSITION_ERROR_FACTOR",
+]
 
 _STATES = ("x", "y", "theta", "v", "omega")
 _TORQUES = ("tau_r", "tau_l")
@@ -65,7 +71,17 @@ COUPLINGS = ("zoh", "stage")
 
 
 def resolve_mapping(mapping: Mapping[str, str] | None) -> dict[str, str]:
-    """Full canonical -> FMU name mapping (unmapped names map to themselves)."""
+    """Full canonical -> FMU name mapping (unmapped names map to themselves).
+
+    Parameters
+    ----------
+    mapping : mapping or None
+        Canonical name -> FMU variable name.
+
+    Returns
+    -------
+    dict
+    """
     mapping = dict(mapping or {})
     for key, value in mapping.items():
         if key not in CANONICAL_NAMES:
@@ -77,11 +93,20 @@ def resolve_mapping(mapping: Mapping[str, str] | None) -> dict[str, str]:
     return {name: mapping.get(name, name) for name in CANONICAL_NAMES}
 
 
-def controller_function(loop) -> ca.Function:
+def controller_function(loop: Any) -> ca.Function:
     """``cosim_controller(xc, meas[5], t, p) -> (tau[2], xc_dot)`` from ``loop.core``.
 
     ``xc`` are the closed-loop states after the plant's five (ESO, controller states);
     ``meas`` the measured plant state (x, y, θ, v, ω).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        A closed loop without actuation delay.
+
+    Returns
+    -------
+    casadi.Function
     """
     if loop.n_states != loop.n_core:
         raise ModelError(
@@ -105,7 +130,7 @@ def controller_function(loop) -> ca.Function:
     )
 
 
-def _check(handle, names: dict[str, str], need_w: bool, explicit: Mapping[str, str]) -> list[str]:
+def _check(handle: Any, names: dict[str, str], need_w: bool, explicit: Mapping[str, str]) -> list[str]:
     required = [names[n] for n in _STATES + _TORQUES] + ([names[n] for n in _W] if need_w else [])
     missing = [n for n in required if n not in handle.variables]
     if missing:
@@ -123,58 +148,27 @@ def _check(handle, names: dict[str, str], need_w: bool, explicit: Mapping[str, s
     return [n for n in _PARAMS if names[n] in handle.variables]
 
 
-def _advance_me_zoh(fmu: FMUAdapter, t: float, h: float) -> None:
-    x = fmu.read_states().copy()
-    fmu.set_continuous(t + h, rk4_numeric(lambda tt, xx: fmu.derivatives(tt, xx).copy(), t, x, h))
-    fmu.completed_step()
-
-
-class _StageRHS:
-    """Combined right-hand side (FMU states, controller states) for ``coupling="stage"``."""
-
-    def __init__(self, fmu, ctrl, meas_buf, in_buf, n_tau):
-        self.fmu, self.ctrl, self.meas, self.inp, self.n_tau = fmu, ctrl, meas_buf, in_buf, n_tau
-
-    def __call__(self, t, xs, xc):
-        self.fmu.set_continuous(t, xs)
-        a = self.ctrl.args
-        a[0][:] = xc
-        a[1][:] = self.fmu.get(self.meas)
-        a[2][0] = t
-        tau, xc_dot = self.ctrl()
-        self.inp.view[: self.n_tau] = tau
-        self.fmu.set(self.inp)
-        return self.fmu.get_derivatives().copy(), xc_dot.copy()
-
-
-def _stage_step(rhs: _StageRHS, t, xs, xc, h):
-    n = xs.size
-
-    def rate(tt: float, xx: np.ndarray) -> np.ndarray:
-        ds, dc = rhs(tt, xx[:n], xx[n:])
-        return np.concatenate([ds, dc])
-
-    xn = rk4_numeric(rate, t, np.concatenate([xs, xc]), h)
-    xs_n, xc_n = xn[:n], xn[n:]
-    rhs.fmu.set_continuous(t + h, xs_n)
-    rhs.fmu.completed_step()
-    return xs_n, xc_n
-
-
 def cosimulate(
     fmu_path: str | os.PathLike[str],
-    loop=None,
+    loop: Any = None,
     duration: float = 10.0,
     step: float = 1e-3,
     coupling: str = "zoh",
     interface: str = "auto",
     mapping: Mapping[str, str] | None = None,
-    x0=None,
-    p=None,
-    reference="circle",
-    config=None,
-):
-    """Co-simulate the DME-DA controller (Python) with a plant FMU.
+    x0: Any = None,
+    p: Any = None,
+    reference: Any = "circle",
+    config: Any = None,
+    solver: str = "rk4",
+    order: str = "jacobi",
+) -> SimulationResult:
+    """Co-simulate the DME-DA controller (a native block) with a plant FMU.
+
+    Built on :class:`~dmeda_ctrl.fmu.system.System`: the plant FMU, the controller cut out
+    of the closed loop (:func:`~dmeda_ctrl.fmu.blocks.controller_block`) and, for a
+    time-varying disturbance, a signal block feeding the FMU's ``force_*``/``accel_*``
+    inputs, tabulated once over the time grid.
 
     Parameters
     ----------
@@ -182,7 +176,7 @@ def cosimulate(
         Plant FMU (FMI 2.0 or 3.0; ME or CS) with the robot's outputs and torque inputs.
     loop : ClosedLoop, optional
         The closed loop whose controller/ESO/reference is used (default: built from
-        *reference* and *config*). Its plant parameters ``p[:11]`` are set on the FMU.
+        *reference* and *config*). Its plant parameters are set on the FMU.
     duration, step : float
         Simulated time and communication step h [s].
     coupling : {"zoh", "stage"}
@@ -193,125 +187,184 @@ def cosimulate(
         Canonical name -> FMU variable name (:data:`CANONICAL_NAMES`).
     x0, p : array-like, optional
         Closed-loop initial state and parameters (default ``loop.x0()``, ``loop.p0``).
+        The plant part of *x0* is set as start values only on FMU variables that accept
+        one (states with ``initial="exact"``/``"approx"``); others are left to the FMU.
+    reference : str or Reference
+        Reference when *loop* is not given.
+    config : Config, optional
+        Configuration when *loop* is not given.
+    solver : {"rk4", "cvode"}
+        Master-side solver of an ME plant (``coupling="zoh"``).
+    order : {"jacobi", "gauss-seidel"}
+        Advancing order of plant and controller.
 
     Returns
     -------
-    dmeda_ctrl.models.simulate.SimulationResult
+    dmeda_ctrl.models.results.SimulationResult
         Same fields and metrics as the native simulation; ``meta`` records the FMU,
-        interface, coupling, step, wall time and steps per second.
+        interface, coupling, step, wall time, steps per second (and ``stopped`` when the
+        FMU ended the run early).
+
+    Raises
+    ------
+    DivergenceError
+        On non-finite values or a position error beyond :func:`position_error_bound`.
     """
     from .export import build_closed_loop
 
-    duration = require_positive("duration", duration)
-    step = require_positive("step", step)
+    duration = require_positive("duration", duration, error=FMUInputError)
+    step = require_positive("step", step, error=FMUInputError)
     if step > duration:
         raise FMUInputError(f"step ({step:g} s) must not exceed the duration ({duration:g} s)")
     if coupling not in COUPLINGS:
         raise FMUInputError(f"coupling must be one of {', '.join(COUPLINGS)}, got {coupling!r}")
     loop = loop or build_closed_loop(reference, config)
-    ctrl_fun = controller_function(loop)
+    controller_function(loop)  # refuses a delayed loop before anything is opened
     names = resolve_mapping(mapping)
     x0 = loop.x0() if x0 is None else np.asarray(x0, dtype=float).ravel()
     p = loop.p0 if p is None else np.asarray(p, dtype=float).ravel()
     if x0.size != loop.n_states or p.size != loop.p0.size:
         raise ModelError(f"x0 needs {loop.n_states} and p {loop.p0.size} values")
     need_w = not loop.disturbance.profile.is_zero
-    n_steps = int(math.ceil(duration / step - 1e-9))
-
-    with open_fmu(fmu_path, interface=interface) as handle:
-        if coupling == "stage" and handle.interface != "ME":
+    plant = FMUBlock("plant", fmu_path, interface=interface)
+    try:
+        if coupling == "stage" and plant.interface != "ME":
             raise FMUInputError(
-                f"{handle.path.name}: coupling 'stage' needs a Model Exchange FMU "
-                f"(this one is used as {handle.interface})"
+                f"{plant.handle.path.name}: coupling 'stage' needs a Model Exchange FMU "
+                f"(this one is used as {plant.interface})"
             )
-        param_names = _check(handle, names, need_w, mapping or {})
-        vr = handle.vr
-        start = {vr(names[n]): float(v) for n, v in zip(_STATES, x0[:5])}
-        start.update({vr(names[n]): float(p[_PARAMS.index(n)]) for n in param_names})
-        fmu = FMUAdapter(handle)
-        try:
-            return _run(
-                loop, handle, fmu, ctrl_fun, names, start, x0, p, need_w, n_steps, step, coupling, param_names
-            )
-        finally:
-            fmu.close()
+        param_names = _check(plant.handle, names, need_w, mapping or {})
+        system, skipped = _plant_system(
+            plant, loop, names, x0, p, need_w, param_names, coupling, solver, order
+        )
+        res = system.run(duration, step, start_time=float(loop.t0))
+    finally:
+        plant.close()
+    meta = _meta(res, plant, loop, names, param_names, skipped, coupling)
+    states = np.column_stack([res.outputs[f"plant.{names[n]}"] for n in _STATES] + [res.states["ctrl"]])
+    taus = np.column_stack([res.outputs["ctrl.tau_r"], res.outputs["ctrl.tau_l"]])
+    result = assemble_result(loop, res.time, states, p, meta, torques=taus)
+    check_position_error(result, loop)
+    return result
 
 
-def _run(loop, handle, fmu, ctrl_fun, names, start, x0, p, need_w, n_steps, h, coupling, param_names):
-    t0 = float(loop.t0)
-    vr = handle.vr
-    wall = time.perf_counter()
-    fmu.instantiate(t0, start)
-    meas_buf = fmu.buffer([vr(names[n]) for n in _STATES])
-    in_names = _TORQUES + (_W if need_w else ())
-    in_buf = fmu.buffer([vr(names[n]) for n in in_names])
-    ctrl = BufferedFunction(ctrl_fun)
-    ctrl.args[3][:] = p
-    w_fun = loop.disturbance.profile.function if need_w else None
-    states = np.empty((n_steps + 1, loop.n_core))
-    taus = np.empty((n_steps + 1, 2))
-    xc = np.array(x0[5 : loop.n_core], dtype=float)
-    meas = fmu.get(meas_buf).copy()
-    states[0] = np.concatenate([meas, xc])
-    loop_start = time.perf_counter()
-    rhs = _StageRHS(fmu, ctrl, meas_buf, in_buf, 2) if coupling == "stage" else None
-    xs = fmu.read_states().copy() if fmu.interface == "ME" else None
-    for k in range(n_steps):
-        t = t0 + k * h
-        if need_w:
-            in_buf.view[2:] = np.asarray(w_fun(t), dtype=float).ravel()
-        if coupling == "stage":
-            ctrl.args[0][:] = xc
-            ctrl.args[1][:] = meas
-            ctrl.args[2][0] = t
-            taus[k] = ctrl()[0]
-            xs, xc = _stage_step(rhs, t, xs, xc, h)
+def _plant_system(
+    plant: FMUBlock,
+    loop: Any,
+    names: dict[str, str],
+    x0: np.ndarray,
+    p: np.ndarray,
+    need_w: bool,
+    param_names: list[str],
+    coupling: str,
+    solver: str,
+    order: str,
+) -> tuple[System, list[str]]:
+    ctrl = controller_block(loop, "ctrl", p=p, x0=x0)
+    blocks: list[Any] = [plant, ctrl]
+    conns = [(f"plant.{names[n]}", f"ctrl.{n}") for n in _STATES]
+    conns += [(f"ctrl.{n}", f"plant.{names[n]}") for n in _TORQUES]
+    if need_w:
+        blocks.append(SignalBlock("disturbance", _W, loop.disturbance.profile.sample))
+        conns += [(f"disturbance.{n}", f"plant.{names[n]}") for n in _W]
+    params = {f"plant.{names[n]}": float(p[_PARAMS.index(n)]) for n in param_names}
+    start, skipped = {}, []
+    for n, value in zip(_STATES, x0[: len(_STATES)]):
+        var = plant.info[names[n]]
+        if var.settable_start:
+            start[f"plant.{names[n]}"] = float(value)
         else:
-            ctrl.args[0][:] = xc
-            ctrl.args[1][:] = meas
-            ctrl.args[2][0] = t
-            tau, xc_dot = ctrl()
-            taus[k] = tau
-            in_buf.view[:2] = tau
-            fmu.set(in_buf)
-            if fmu.interface == "CS":
-                fmu.do_step(t, h)
-            else:
-                _advance_me_zoh(fmu, t, h)
-            xc = xc + h * xc_dot
-        meas = fmu.get(meas_buf).copy()
-        if not math.isfinite(float(meas.sum()) + float(xc.sum())):
-            raise SimulationError(f"co-simulation diverged at t = {t + h:.6g} s")
-        states[k + 1, :5] = meas
-        states[k + 1, 5:] = xc
-    loop_seconds = time.perf_counter() - loop_start
-    ctrl.args[0][:] = xc
-    ctrl.args[1][:] = meas
-    ctrl.args[2][0] = t0 + n_steps * h
-    taus[n_steps] = ctrl()[0]
-    meta = {
-        "method": f"cosim-{fmu.interface}",
-        "fmu": str(handle.path),
-        "fmi_version": handle.fmi_version,
-        "interface": fmu.interface,
+            skipped.append(names[n])
+    options = SystemOptions(order=order, coupling=coupling, solver=solver)
+    return System(blocks, conns, parameters=params, start=start, options=options), skipped
+
+
+def _meta(
+    res: SystemResult,
+    plant: FMUBlock,
+    loop: Any,
+    names: dict[str, str],
+    param_names: list[str],
+    skipped: list[str],
+    coupling: str,
+) -> dict[str, Any]:
+    m = res.meta
+    return {
+        "method": f"cosim-{plant.interface}",
+        "fmu": str(plant.handle.path),
+        "fmi_version": plant.handle.fmi_version,
+        "interface": plant.interface,
         "coupling": coupling,
-        "step": h,
-        "dt": h,
-        "duration": n_steps * h,
-        "steps": n_steps,
-        "loop_seconds": loop_seconds,
-        "wall_seconds": time.perf_counter() - wall,
-        "steps_per_second": n_steps / loop_seconds if loop_seconds > 0 else None,
+        "order": m["order"],
+        "solver": m["solver"],
+        "step": m["step"],
+        "dt": m["step"],
+        "duration": m["steps"] * m["step"],
+        "steps": m["steps"],
+        "loop_seconds": m["loop_seconds"],
+        "wall_seconds": m["wall_seconds"],
+        "steps_per_second": m["steps_per_second"],
         "parameters_set": list(param_names),
+        "start_values_skipped": skipped,
         "mapping": {k: v for k, v in names.items() if k != v},
         "controller": loop.controller.name,
         "reference": loop.reference.name,
         "disturbance": loop.disturbance.name,
-        "fmu_messages": fmu.messages[-5:],
+        "fmu_messages": m["blocks"]["plant"].get("messages", []),
+        "stopped": res.stopped,
     }
-    return _result(loop, states, taus, p, t0, h, meta)
 
 
-def _result(loop, states, taus, p, t0, h, meta) -> SimulationResult:
-    times = t0 + h * np.arange(states.shape[0])
-    return assemble_result(loop, times, states, p, meta, torques=taus)
+#: Position error beyond this many times the reference's extent (at least 1 m) is divergence.
+POSITION_ERROR_FACTOR = 10.0
+
+
+def position_error_bound(result: SimulationResult) -> float:
+    """The largest position error [m] a non-diverged run may show.
+
+    ``POSITION_ERROR_FACTOR`` × max(extent of the reference path, 1 m) + the initial error.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A closed-loop result.
+
+    Returns
+    -------
+    float
+    """
+    refs = result.refs[:, :2]
+    extent = float(np.max(np.ptp(refs, axis=0))) if refs.shape[0] else 0.0
+    return POSITION_ERROR_FACTOR * max(extent, 1.0) + float(result.position_error[0])
+
+
+def check_position_error(result: SimulationResult, loop: Any = None) -> None:
+    """Raise :class:`DivergenceError` when the run left any plausible neighbourhood of the reference.
+
+    The co-simulation master's one divergence rule beyond non-finite values (which the
+    system raises while stepping).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A closed-loop result.
+    loop : ClosedLoop, optional
+        Unused; kept for the monitor's signature.
+    """
+    err = result.position_error
+    if not np.all(np.isfinite(err)):
+        i = int(np.argmax(~np.isfinite(err)))
+        raise DivergenceError(
+            f"diverged at t = {result.t[i]:.6g} s: non-finite position", t=float(result.t[i])
+        )
+    bound = position_error_bound(result)
+    bad = np.flatnonzero(err > bound)
+    if bad.size:
+        i = int(bad[0])
+        t = float(result.t[i])
+        raise DivergenceError(
+            f"diverged at t = {t:.6g} s: position error {float(np.max(err)):.3g} m exceeds the bound "
+            f"{bound:.3g} m ({POSITION_ERROR_FACTOR:g} x the reference's extent); try a smaller --step",
+            t=t,
+            reason="position error beyond bound",
+        )

@@ -1,0 +1,201 @@
+"""The ``"stage"`` coupling: a whole system as one :class:`~dmeda_ctrl.fmu.events.ContinuousPart`.
+
+The continuous states of every ME FMU and native block are stacked; evaluating the
+right-hand side at (t, x) sets every FMU's time and states, evaluates the signals at t,
+refreshes the outputs that do not depend on inputs, resolves the direct-feedthrough blocks
+in dependency order, sends every input and collects the derivatives. RK4 on this part is
+the monolithic RK4 of the coupled ODE — for the plant FMU with the native controller it is
+the toolbox's native RK4 closed loop, to round-off. Events of all ME FMUs are handled
+together (indicators stacked; at an event every FMU runs its event iteration).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .adapter import EventInfo, FMUStop
+from .blocks import FMUBlock, NativeBlock, SignalBlock
+
+if TYPE_CHECKING:
+    from .runner import _Plan
+
+__all__ = ["StagePart"]
+
+
+class StagePart:
+    """All continuous states of a system (ME FMUs and native blocks), coupled at every stage.
+
+    Parameters
+    ----------
+    plan : _Plan
+        A prepared, initialised run plan with ``coupling="stage"``.
+    """
+
+    def __init__(self, plan: _Plan) -> None:
+        from .runner import _pull_send
+
+        self.plan = plan
+        self.fmus = [b for b in plan.blocks if isinstance(b, FMUBlock)]
+        self.natives = [b for b in plan.blocks if isinstance(b, NativeBlock)]
+        self.signals = [b for b in plan.blocks if isinstance(b, SignalBlock)]
+        sizes = [b.adapter.n_states for b in self.fmus] + [b.x.size for b in self.natives]
+        bounds = np.cumsum([0, *sizes])
+        self.slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+        self.n_states = int(bounds[-1])
+        self.n_indicators = sum(b.adapter.n_indicators for b in self.fmus)
+        ft = {b.name for b in plan.ft_blocks}
+        self._ft = [
+            (_pull_send(plan.copies[b.name], b.send()), b.refresh()) for b in plan.ft_blocks
+        ] * plan.passes
+        self._plain_refresh = [
+            b.refresh() for b in plan.blocks if b.name not in ft and not isinstance(b, SignalBlock)
+        ]
+        self._plain_send = [
+            _pull_send(plan.copies[b.name], b.send())
+            for b in plan.blocks
+            if b.name not in ft and plan.copies[b.name]
+        ]
+        self._native_late = [b.refresh() for b in self.natives if b.name not in ft]
+        nexts = [
+            b.init_info.next_time
+            for b in self.fmus
+            if b.init_info is not None and b.init_info.next_time is not None
+        ]
+        self.next_event_time = min(nexts) if nexts else None
+        self.integrator: Any = None
+
+    def _set(self, t: float, x: np.ndarray) -> None:
+        for b, sl in zip(self.fmus, self.slices):
+            b.adapter.set_time(t)
+            b.adapter.set_states(x[sl])
+        for b, sl in zip(self.natives, self.slices[len(self.fmus) :]):
+            b.x[:] = x[sl]
+
+    def evaluate(self, t: float, x: np.ndarray) -> None:
+        """Set (t, x) everywhere and resolve all values at that point.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : ndarray
+            Stacked states.
+        """
+        self._set(t, x)
+        for s in self.signals:
+            s.y[:] = np.asarray(s.sample(np.array([t])), dtype=float).reshape(-1)
+        for r in self._plain_refresh:
+            r(0, t)
+        for pull, refresh in self._ft:
+            pull(0, t)
+            refresh(0, t)
+        for send in self._plain_send:
+            send(0, t)
+        for r in self._native_late:
+            r(0, t)
+
+    def states(self) -> np.ndarray:
+        """Stacked current states.
+
+        Returns
+        -------
+        ndarray
+        """
+        parts = [b.adapter.get_states().copy() for b in self.fmus] + [b.x.copy() for b in self.natives]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def rate(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Stacked derivatives at (t, x).
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : ndarray
+            Stacked states.
+
+        Returns
+        -------
+        ndarray
+        """
+        self.evaluate(t, x)
+        parts = [b.adapter.get_derivatives().copy() for b in self.fmus] + [
+            b.xdot.copy() for b in self.natives
+        ]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def indicators(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Stacked event indicators at (t, x).
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : ndarray
+            Stacked states.
+
+        Returns
+        -------
+        ndarray
+        """
+        self.evaluate(t, x)
+        parts = [b.adapter.get_event_indicators().copy() for b in self.fmus]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def commit(self, t: float, x: np.ndarray) -> None:
+        """Accept (t, x).
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : ndarray
+            Stacked states.
+        """
+        self.evaluate(t, x)
+
+    def completed_step(self) -> bool:
+        """``completedIntegratorStep`` of every ME FMU.
+
+        Returns
+        -------
+        bool
+        """
+        flags = [b.adapter.completed_step() for b in self.fmus]
+        return any(flags)
+
+    def handle_event(self) -> EventInfo:
+        """Event iteration of every ME FMU (terminate if any asks; earliest next time event).
+
+        Returns
+        -------
+        EventInfo
+        """
+        infos = []
+        for b in self.fmus:
+            b.adapter.enter_event_mode()
+            info = b.adapter.event_iteration()
+            if info.terminate:
+                t = b.adapter.time
+                raise FMUStop(f"{b.name} requested termination at t = {t:.6g} s", "terminate", t, b.name)
+            b.adapter.enter_continuous_time_mode()
+            infos.append(info)
+        nexts = [i.next_time for i in infos if i.next_time is not None]
+        return EventInfo(
+            False,
+            any(i.values_changed for i in infos),
+            any(i.nominals_changed for i in infos),
+            min(nexts) if nexts else None,
+        )
+
+    def nominals(self) -> np.ndarray:
+        """Stacked nominal values (ones for native states).
+
+        Returns
+        -------
+        ndarray
+        """
+        parts = [b.adapter.get_nominals() for b in self.fmus] + [np.ones(b.x.size) for b in self.natives]
+        return np.concatenate(parts) if parts else np.zeros(0)

@@ -1,0 +1,535 @@
+"""A system of FMUs and native blocks, co-simulated at a fixed communication step.
+
+:class:`System` couples blocks (:mod:`.blocks`: FMUs of FMI 2.0/3.0, ME or CS, with scalar
+and FMI 3 array variables; native CasADi blocks such as the toolbox's controllers; time
+signals) through connections named ``"instance.variable"``::
+
+    sys = System(
+        [FMUBlock("plant", "robot.fmu"), controller_block(loop, "ctrl")],
+        connections=[("plant.x", "ctrl.x"), ..., ("ctrl.tau_r", "plant.tau_r"), ...],
+        parameters={"plant.mass": 25.0},
+    )
+    res = sys.run(duration=10.0, step=1e-3)
+
+Everything is checked before the first step, each problem a one-line
+:class:`~dmeda_ctrl.errors.FMUInputError` naming the connection: unknown names (with "did
+you mean"), output → input only (a parameter cannot be driven after initialisation), one
+source per input, matching types and array shapes, parameters/start values settable and
+within their declared range, and algebraic loops (a cycle of direct-feedthrough
+dependencies), rejected with the cycle named.
+
+Master algorithm (``coupling="zoh"``): inputs are held over each communication step [t_k,
+t_k + h]. At t_k the blocks with direct feedthrough are evaluated in dependency order (so
+a controller sees the plant output of t_k and the plant gets that controller's output at
+t_k), every input is sent, the outputs are recorded, and each block advances: CS FMUs by
+``doStep``; ME FMUs by the master's ME solver with events (:mod:`.events`: RK4 sub-steps or
+CVODE); native blocks by one RK4 step with held inputs. ``order="jacobi"`` advances all
+blocks from the values of t_k; ``order="gauss-seidel"`` advances them one after the other
+in the given order, each from the latest outputs of those before it.
+``coupling="stage"`` (ME FMUs, native blocks and signals only) integrates the whole system
+monolithically with RK4, exchanging values at every RK4 stage: the coupled ODE without
+zero-order hold.
+
+Outputs are recorded at every communication point (CSV columns ``time,<instance>.<output>``).
+A run whose values become non-finite raises :class:`~dmeda_ctrl.errors.DivergenceError`
+(:func:`check_finite`); a terminate request or a discarded step of an FMU ends the run
+early with what was computed so far (:attr:`SystemResult.stopped`).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import os
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dmeda_ctrl.errors import DivergenceError, FMUInputError, SimulationError
+from dmeda_ctrl.limits import check_limit
+from dmeda_ctrl.options import require_choice, require_positive
+
+from .blocks import Block, FMUBlock, NativeBlock, SignalBlock
+from .events import SOLVERS
+
+__all__ = [
+    "Connection",
+    "System",
+    "SystemOptions",
+    "SystemResult",
+    "ORDERS",
+    "COUPLINGS",
+    "check_finite",
+    "find_algebraic_loop",
+]
+
+ORDERS = ("jacobi", "gauss-seidel")
+COUPLINGS = ("zoh", "stage")
+#: Steps between the run-time checks (finite values, wall time).
+_CHECK_EVERY = 256
+
+
+@dataclass(frozen=True)
+class Connection:
+    """A connection ``source -> target`` between ``instance.variable`` names.
+
+    Attributes
+    ----------
+    source, target : str
+    """
+
+    source: str
+    target: str
+
+    def __str__(self) -> str:
+        return f"{self.source} -> {self.target}"
+
+
+@dataclass(frozen=True)
+class SystemOptions:
+    """How a system is run.
+
+    Attributes
+    ----------
+    order : {"jacobi", "gauss-seidel"}
+        Advancing order of the blocks (see the module docstring).
+    coupling : {"zoh", "stage"}
+        Zero-order hold between communication points, or monolithic RK4 (ME/native only).
+    solver : {"rk4", "cvode"}
+        Master-side solver of ME FMUs.
+    me_step : float or None
+        RK4 sub-step of ME FMUs [s] (default: the communication step).
+    tolerance : float
+        Relative tolerance of CVODE.
+    event_tolerance : float
+        Time [s] to which RK4 locates state events.
+    fmu_tolerance : float or None
+        Tolerance passed to the FMUs at initialisation (None: undefined).
+    timeout : float or None
+        Wall-time limit of a run [s].
+    sequence : tuple of str
+        Gauss–Seidel order of the instances (default: the order of the blocks).
+    """
+
+    order: str = "jacobi"
+    coupling: str = "zoh"
+    solver: str = "rk4"
+    me_step: float | None = None
+    tolerance: float = 1e-6
+    event_tolerance: float = 1e-12
+    fmu_tolerance: float | None = None
+    timeout: float | None = None
+    sequence: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        require_choice("order", self.order, ORDERS, error=FMUInputError)
+        require_choice("coupling", self.coupling, COUPLINGS, error=FMUInputError)
+        require_choice("solver", self.solver, SOLVERS, error=FMUInputError)
+        for name in ("me_step", "fmu_tolerance", "timeout"):
+            if getattr(self, name) is not None:
+                require_positive(name, getattr(self, name), error=FMUInputError)
+        require_positive("tolerance", self.tolerance, error=FMUInputError)
+        require_positive("event_tolerance", self.event_tolerance, error=FMUInputError)
+
+
+@dataclass(frozen=True, eq=False)
+class SystemResult:
+    """Recorded outputs of a system run.
+
+    Attributes
+    ----------
+    time : ndarray (N,)
+        Communication points [s].
+    outputs : dict
+        ``"instance.output"`` -> array ``(N,)`` or ``(N, *shape)`` (FMI 3 arrays).
+    states : dict
+        Native block name -> states array ``(N, n)`` (names in ``meta["blocks"]``).
+    stopped : dict or None
+        ``kind`` (``terminate``/``discard``), ``instance``, ``t``, ``message`` when an FMU
+        ended the run early; the arrays then end at the last complete communication point.
+    meta : dict
+        Steps, step, order, coupling, wall time, steps per second, per-block facts.
+    """
+
+    time: np.ndarray
+    outputs: dict[str, np.ndarray]
+    states: dict[str, np.ndarray]
+    stopped: dict[str, Any] | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def complete(self) -> bool:
+        """True when the run reached its stop time."""
+        return self.stopped is None
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Flat CSV columns: ``time`` and one per scalar (``y[1]``, ``y[2]`` for arrays).
+
+        Returns
+        -------
+        dict
+        """
+        out: dict[str, np.ndarray] = {"time": self.time}
+        for name, arr in self.outputs.items():
+            if arr.ndim == 1:
+                out[name] = arr
+                continue
+            flat = arr.reshape(arr.shape[0], -1)
+            for j, idx in enumerate(np.ndindex(*arr.shape[1:])):
+                out[f"{name}[{','.join(str(i + 1) for i in idx)}]"] = flat[:, j]
+        return out
+
+    def to_csv(self, path: str | os.PathLike[str]) -> None:
+        """Write :meth:`columns` as CSV (atomically).
+
+        Parameters
+        ----------
+        path : path
+            Target file.
+        """
+        from dmeda_ctrl.io import atomic_write_text
+
+        cols = self.columns()
+        lines = [",".join(cols)]
+        values = list(cols.values())
+        for i in range(self.time.size):
+            lines.append(",".join(_cell(v[i]) for v in values))
+        atomic_write_text(path, "\n".join(lines) + "\n")
+
+    def final(self) -> dict[str, Any]:
+        """Last value of every output (lists for arrays).
+
+        Returns
+        -------
+        dict
+        """
+        return {k: _jsonable(v[-1]) for k, v in self.outputs.items()}
+
+    def to_dict(self) -> dict[str, Any]:
+        """Run summary (no time series).
+
+        Returns
+        -------
+        dict
+        """
+        return {
+            "t_start": float(self.time[0]),
+            "t_end": float(self.time[-1]),
+            "samples": int(self.time.size),
+            "complete": self.complete,
+            "stopped": self.stopped,
+            "final": self.final(),
+            "meta": self.meta,
+        }
+
+
+def _cell(v: Any) -> str:
+    if isinstance(v, (float, np.floating)):
+        return f"{float(v):.12g}"
+    if isinstance(v, (bool, np.bool_)):
+        return "1" if v else "0"
+    if isinstance(v, str):
+        return '"' + v.replace('"', '""') + '"'
+    return str(v)
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, np.ndarray):
+        return [_jsonable(x) for x in v.tolist()]
+    if isinstance(v, (np.bool_, bool)):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, (np.floating, float)):
+        return float(v)
+    return v
+
+
+def check_finite(times: np.ndarray, arrays: Mapping[str, np.ndarray], upto: int) -> None:
+    """Raise :class:`DivergenceError` at the first non-finite value in rows ``[0, upto]``.
+
+    The one numerical-validity check of the co-simulation master (the simulation
+    monitor can take its place).
+
+    Parameters
+    ----------
+    times : ndarray
+        Communication points.
+    arrays : mapping
+        Name -> float record array ``(N, m)``.
+    upto : int
+        Last row to check.
+    """
+    for name, arr in arrays.items():
+        block = arr[: upto + 1]
+        if block.dtype.kind == "f" and not np.all(np.isfinite(block)):
+            row = int(np.argmax(~np.all(np.isfinite(block.reshape(block.shape[0], -1)), axis=1)))
+            t = float(times[row])
+            raise DivergenceError(
+                f"diverged at t = {t:.6g} s: non-finite value of {name}", t=t, reason=f"non-finite {name}"
+            )
+
+
+def _split(name: str, what: str) -> tuple[str, str]:
+    inst, dot, var = str(name).partition(".")
+    if not dot or not inst or not var:
+        raise FMUInputError(f"{what}: expected 'instance.variable', got {name!r}")
+    return inst, var
+
+
+def _hint(name: str, choices: Iterable[str]) -> str:
+    close = difflib.get_close_matches(name, list(choices), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def find_algebraic_loop(blocks: Sequence[Block], connections: Sequence[Connection]) -> list[str] | None:
+    """A cycle of direct-feedthrough dependencies through the connections, or None.
+
+    Parameters
+    ----------
+    blocks : sequence of Block
+        The system's blocks.
+    connections : sequence of Connection
+        The connections.
+
+    Returns
+    -------
+    list of str or None
+        ``["a.y", "b.u", "b.y", "a.u", "a.y"]`` for a loop.
+    """
+    graph: dict[str, list[str]] = {}
+    for c in connections:
+        graph.setdefault(c.source, []).append(c.target)
+    for b in blocks:
+        for o in b.outputs:
+            for i in b.depends(o):
+                graph.setdefault(f"{b.name}.{i}", []).append(f"{b.name}.{o}")
+    state: dict[str, int] = {}
+    for start in list(graph):
+        if state.get(start):
+            continue
+        stack: list[tuple[str, int]] = [(start, 0)]
+        path: list[str] = []
+        while stack:
+            node, idx = stack.pop()
+            if idx == 0:
+                state[node] = 1
+                path.append(node)
+            succ = graph.get(node, [])
+            if idx < len(succ):
+                stack.append((node, idx + 1))
+                nxt = succ[idx]
+                if state.get(nxt) == 1:
+                    return path[path.index(nxt) :] + [nxt]
+                if not state.get(nxt):
+                    stack.append((nxt, 0))
+            else:
+                state[node] = 2
+                path.pop()
+    return None
+
+
+class System:
+    """Blocks, connections, parameters and start values; :meth:`run` co-simulates them.
+
+    Parameters
+    ----------
+    blocks : sequence of Block
+        FMU, native and signal blocks (unique instance names).
+    connections : iterable of Connection or (source, target) pairs
+        ``"instance.output" -> "instance.input"``.
+    parameters, start : mapping, optional
+        ``"instance.name" -> value`` (lists for arrays), set before initialisation.
+    options : SystemOptions, optional
+        Master options.
+    """
+
+    def __init__(
+        self,
+        blocks: Sequence[Block],
+        connections: Iterable[Connection | tuple[str, str]] = (),
+        parameters: Mapping[str, Any] | None = None,
+        start: Mapping[str, Any] | None = None,
+        options: SystemOptions | None = None,
+    ) -> None:
+        self.blocks: dict[str, Block] = {}
+        for b in blocks:
+            if b.name in self.blocks:
+                raise FMUInputError(f"duplicate instance name {b.name!r}")
+            self.blocks[b.name] = b
+        self.connections = [c if isinstance(c, Connection) else Connection(*c) for c in connections]
+        self.parameters = dict(parameters or {})
+        self.start = dict(start or {})
+        self.options = options or SystemOptions()
+        self._checked = False
+
+    # ---- context manager --------------------------------------------------------------
+    def __enter__(self) -> System:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Free every FMU instance and extraction folder (idempotent)."""
+        for b in self.blocks.values():
+            b.close()
+
+    # ---- checks -----------------------------------------------------------------------
+    def _resolve(self, name: str, what: str) -> tuple[Block, str]:
+        inst, var = _split(name, what)
+        block = self.blocks.get(inst)
+        if block is None:
+            raise FMUInputError(f"{what}: unknown instance {inst!r}{_hint(inst, self.blocks)}")
+        if var not in block.variables:
+            raise FMUInputError(f"{what}: {inst} has no variable {var!r}{_hint(var, block.variables)}")
+        return block, var
+
+    def check(self) -> None:
+        """Check names, causality, types, shapes, parameters, start values and loops.
+
+        Raises
+        ------
+        FMUInputError
+            The first problem, naming the connection or value.
+        """
+        if not self.blocks:
+            raise FMUInputError("a system needs at least one block")
+        targets: dict[str, Connection] = {}
+        for c in self.connections:
+            self._check_connection(c, targets)
+        for name, value in self.parameters.items():
+            block, var = self._resolve(name, f"parameter {name!r}")
+            _settable(block, "parameter", var)
+            block.set_parameter(var, value)  # type: ignore[attr-defined]
+        for name, value in self.start.items():
+            block, var = self._resolve(name, f"start value {name!r}")
+            _settable(block, "start", var)
+            block.set_start(var, value)  # type: ignore[attr-defined]
+        loop = find_algebraic_loop(list(self.blocks.values()), self.connections)
+        if loop is not None:
+            through = sorted({n.split(".")[0] for n in loop})
+            raise FMUInputError(
+                f"algebraic loop: {' -> '.join(loop)} (direct feedthrough in {', '.join(through)}); "
+                "break it with a block whose outputs do not depend directly on its inputs"
+            )
+        for b in self.blocks.values():
+            if isinstance(b, FMUBlock):
+                b.connect_inputs(
+                    [var for c in self.connections for inst, var in [_split(c.target, "")] if inst == b.name]
+                )
+        if self.options.coupling == "stage":
+            bad = [b.name for b in self.blocks.values() if getattr(b, "interface", "ME") == "CS"]
+            if bad:
+                raise FMUInputError(
+                    f"coupling 'stage' needs Model Exchange FMUs; {', '.join(bad)} is Co-Simulation"
+                )
+        self._checked = True
+
+    def _check_connection(self, c: Connection, targets: dict[str, Connection]) -> None:
+        what = f"connection {c}"
+        src, sv = self._resolve(c.source, what)
+        dst, dv = self._resolve(c.target, what)
+        sp, dp = src.variables[sv], dst.variables[dv]
+        if sp.causality != "output":
+            raise FMUInputError(f"{what}: source {c.source} is not an output (causality {sp.causality})")
+        if dp.causality in ("parameter", "structuralParameter", "calculatedParameter"):
+            raise FMUInputError(
+                f"{what}: target {c.target} is a parameter, which cannot be driven after initialisation; "
+                "connect outputs to inputs (set parameters with [parameters])"
+            )
+        if dp.causality != "input":
+            raise FMUInputError(f"{what}: target {c.target} is not an input (causality {dp.causality})")
+        if "Clock" in (sp.type, dp.type) or "Binary" in (sp.type, dp.type):
+            raise FMUInputError(
+                f"{what}: {sp.type if sp.type in ('Clock', 'Binary') else dp.type} variables are not supported"
+            )
+        if sp.type != dp.type:
+            raise FMUInputError(f"{what}: type mismatch ({c.source} is {sp.type}, {c.target} is {dp.type})")
+        if sp.shape != dp.shape:
+            raise FMUInputError(
+                f"{what}: shape mismatch ({c.source} {list(sp.shape)}, {c.target} {list(dp.shape)})"
+            )
+        if c.target in targets:
+            raise FMUInputError(f"{what}: {c.target} is already driven by {targets[c.target].source}")
+        targets[c.target] = c
+
+    # ---- running ----------------------------------------------------------------------
+    def run(self, duration: float, step: float, start_time: float = 0.0) -> SystemResult:
+        """Co-simulate from *start_time* for *duration* at communication step *step*.
+
+        Parameters
+        ----------
+        duration : float
+            Simulated time [s] (rounded up to whole steps).
+        step : float
+            Communication step [s].
+        start_time : float
+            Start time [s].
+
+        Returns
+        -------
+        SystemResult
+        """
+        duration = require_positive("duration", duration, error=FMUInputError)
+        step = require_positive("step", step, error=FMUInputError)
+        if step > duration * (1 + 1e-12):
+            raise FMUInputError(f"step ({step:g} s) must not exceed the duration ({duration:g} s)")
+        n_steps = int(math.ceil(duration / step - 1e-9))
+        check_limit("samples", n_steps + 1, f"co-simulating {duration:g} s at a step of {step:g} s")
+        if not self._checked:
+            self.check()
+        from .runner import run_system
+
+        return run_system(self, float(start_time), step, n_steps)
+
+
+def _settable(block: Block, what: str, var: str) -> None:
+    if isinstance(block, SignalBlock):
+        raise FMUInputError(f"{what} of {block.name}.{var}: signal blocks have no {what} values")
+    if not isinstance(block, (FMUBlock, NativeBlock)):
+        raise FMUInputError(f"{what} of {block.name}.{var}: not supported for {block.kind} blocks")
+
+
+def load_path(base: Path, value: Any, what: str) -> Path:
+    """Resolve a path of a system file relative to the file's folder.
+
+    Parameters
+    ----------
+    base : Path
+        Folder of the system file.
+    value : object
+        The path as written.
+    what : str
+        For messages.
+
+    Returns
+    -------
+    Path
+    """
+    if not isinstance(value, str) or not value.strip():
+        raise FMUInputError(f"{what}: expected a path string, got {value!r}")
+    p = Path(value).expanduser()
+    return p if p.is_absolute() else base / p
+
+
+def wall_check(started: float, timeout: float | None, t: float) -> None:
+    """Raise :class:`SimulationError` when the wall-time limit is exceeded.
+
+    Parameters
+    ----------
+    started : float
+        ``time.perf_counter()`` at the start.
+    timeout : float or None
+        Limit [s].
+    t : float
+        Simulated time reached [s], for the message.
+    """
+    if timeout is not None and time.perf_counter() - started > timeout:
+        raise SimulationError(
+            f"the run exceeded its wall-time limit of {timeout:g} s at t = {t:.6g} s (--timeout)"
+        )
