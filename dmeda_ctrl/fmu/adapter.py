@@ -480,7 +480,7 @@ class FMUAdapter:
         self._fmu: Any = None
         self._lib: _Lib | None = None
         me = self.interface == "ME"
-        self.n_states = len(md.derivatives) if me else 0
+        self.n_states = _n_states(md, self.variables) if me else 0
         self.n_indicators = int(md.numberOfEventIndicators or 0) if me else 0
         block = md.modelExchange if me else md.coSimulation
         self.needs_completed_step = (
@@ -1044,6 +1044,14 @@ class FMUAdapter:
             bool(e.nextEventTimeDefined),
             float(e.nextEventTime),
         )
+
+
+def _n_states(md: Any, variables: dict[str, VariableInfo]) -> int:
+    """Number of continuous states (array derivatives count all their elements)."""
+    n = getattr(md, "numberOfContinuousStates", None)
+    if n is not None:
+        return int(n)
+    return sum(variables[d.variable.name].size for d in md.derivatives)
 
 
 def _noop() -> None:

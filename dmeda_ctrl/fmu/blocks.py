@@ -266,6 +266,7 @@ class FMUBlock(Block):
         self.starts: dict[str, Any] = {}
         self.integrator: MEIntegrator | None = None
         self.init_info: Any = None
+        self._finished = False
         self._connected_inputs: list[str] = []
         exp = md.defaultExperiment
         self.default_step = float(exp.stepSize) if exp is not None and exp.stepSize else None
@@ -381,6 +382,7 @@ class FMUBlock(Block):
             s()
         info = self.adapter.exit_initialization()
         self.init_info = info
+        self._finished = True
         if info is not None and info.terminate:
             raise FMUStop(
                 f"{self.name} requested termination at initialisation", "terminate", self._t0, self.name
@@ -439,7 +441,7 @@ class FMUBlock(Block):
         setters = self._setters
         if not setters:
             return _noop2
-        if self._discrete_inputs and self._options.get("coupling") != "stage":
+        if self._discrete_inputs and self._finished and self._options.get("coupling") != "stage":
             fmu = self.adapter
 
             def send_event(k: int, t: float) -> None:
@@ -564,6 +566,7 @@ class FMUBlock(Block):
             out["outputs_without_declared_dependencies"] = list(self.undeclared_dependencies)
         if self.integrator is not None:
             out["events"] = dict(self.integrator.events)
+            out["event_times"] = list(self.integrator.event_times[:1000])
             out["solver"] = self.integrator.solver
         return out
 

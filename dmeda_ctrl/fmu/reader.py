@@ -209,6 +209,11 @@ def _select_interface(md: Any, interface: str, name: str) -> str:
         raise FMUInputError(f"interface must be one of {', '.join(_INTERFACES)}, got {interface!r}")
     have = [k for k, block in (("ME", md.modelExchange), ("CS", md.coSimulation)) if block is not None]
     if not have:
+        if getattr(md, "scheduledExecution", None) is not None:
+            raise FMUInputError(
+                f"{name}: Scheduled Execution is not supported (the FMU declares neither "
+                "Model Exchange nor Co-Simulation)"
+            )
         raise FMUInputError(f"{name}: the FMU declares neither Model Exchange nor Co-Simulation")
     if interface == "auto":
         return "CS" if "CS" in have else "ME"

@@ -266,7 +266,7 @@ def _loop_zoh(plan: _Plan, recs: list[Any], wall: float) -> tuple[int, dict[str,
 
     floats = {key: arr for key, _, arr in recs if arr.dtype.kind == "f"}
     started = time.perf_counter()
-    last = -1
+    last, k, i = -1, 0, 0
     try:
         for k in range(n):
             t = t0 + k * h
@@ -276,11 +276,11 @@ def _loop_zoh(plan: _Plan, recs: list[Any], wall: float) -> tuple[int, dict[str,
                 arr[k] = view
             last = k
             if gs:
-                for p, a in zip(pre, advance):
+                for i, (p, a) in enumerate(zip(pre, advance)):
                     p(k, t)
                     a(k, t, h)
             else:
-                for a in advance:
+                for i, a in enumerate(advance):
                     a(k, t, h)
             if not (k + 1) % _CHECK_EVERY:
                 check_finite(plan.grid, floats, k)
@@ -291,9 +291,42 @@ def _loop_zoh(plan: _Plan, recs: list[Any], wall: float) -> tuple[int, dict[str,
         for view, arr in rec_pairs:
             arr[n] = view
     except FMUStop as stop:
+        if last == k and k < n:
+            last = _finish_step(plan, exchange, rec_pairs, pre, advance, k, i, stop)
+        check_finite(plan.grid, floats, last)
         return last, _stop(stop), time.perf_counter() - started
     check_finite(plan.grid, floats, n)
     return n, None, time.perf_counter() - started
+
+
+def _finish_step(
+    plan: _Plan,
+    exchange: list[Any],
+    rec_pairs: list[Any],
+    pre: list[Any],
+    advance: list[Any],
+    k: int,
+    i: int,
+    stop: FMUStop,
+) -> int:
+    """An FMU stopped exactly at t_{k+1}: advance the other blocks, record t_{k+1} if all agree."""
+    t, h = plan.t0 + k * plan.h, plan.h
+    if abs(stop.t - (t + h)) > 1e-9 * max(1.0, abs(t + h)):
+        return k
+    try:
+        for p, a in list(zip(pre, advance))[i + 1 :]:
+            p(k, t)
+            a(k, t, h)
+        for b in plan.blocks:
+            if isinstance(b, FMUBlock):
+                b.refresh()(k + 1, t + h)
+        for f in exchange:
+            f(k + 1, t + h)
+    except FMUStop:
+        return k
+    for view, arr in rec_pairs:
+        arr[k + 1] = view
+    return k + 1
 
 
 def _stop(stop: FMUStop) -> dict[str, Any]:
