@@ -4,13 +4,17 @@
 
     dmeda fmu export --kind plant|closed-loop [--fmi 3|2] [--reference line|circle|FILE] --out FILE.fmu
     dmeda fmu validate FILE.fmu [--json]
-    dmeda fmu simulate FILE.fmu [--duration T] [--step H] [--set NAME=VALUE ...] [--json]
+    dmeda fmu simulate FILE.fmu [--interface me|cs] [--duration T] [--step H] [--solver CVode|Euler]
+                                [--tolerance TOL] [--timeout S] [--set NAME=VALUE ...] [--csv F] [--json]
     dmeda fmu cosim FILE.fmu [--duration T] [--step H] [--reference ...] [--map NAME=FMUNAME ...] [--json]
+    dmeda fmu cosim --system FILE.toml|.ssd|.ssp [--duration T] [--step H] [--order ...] [--csv F] [--json]
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
+from typing import Any
 
 from ..cli import ArgumentParser, _common_options, emit
 from ..errors import FMUInputError
@@ -18,6 +22,9 @@ from ..errors import FMUInputError
 HELP = "export the plant / closed loop as FMUs, validate, simulate and co-simulate them"
 
 __all__ = ["HELP", "add_arguments", "run"]
+
+#: Default wall-time limit of ``dmeda fmu simulate`` [s] (``--timeout 0`` lifts it).
+DEFAULT_SIMULATE_TIMEOUT = 300.0
 
 
 def _pairs(items, what: str) -> dict[str, str]:
@@ -57,25 +64,49 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, metavar="FILE.fmu")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
-    p = sub.add_parser("validate", parents=[common], help="check an FMU with fmpy.validation")
+    _simulation_arguments(sub, common)
+
+
+def _simulation_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
+    """Arguments of ``validate``, ``simulate`` and ``cosim``."""
+    p = sub.add_parser("validate", parents=[common], help="check an FMU (CRCs, limits, fmpy.validation)")
     p.add_argument("fmu", metavar="FILE.fmu")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
-    p = sub.add_parser("simulate", parents=[common], help="simulate an FMU with FMPy")
+    p = sub.add_parser("simulate", parents=[common], help="simulate any FMU with FMPy")
     p.add_argument("fmu", metavar="FILE.fmu")
+    p.add_argument("--interface", type=str.upper, choices=("AUTO", "ME", "CS"), default="AUTO")
     p.add_argument("--duration", type=float, default=None, help="stop time minus start time [s]")
-    p.add_argument("--step", type=float, default=None, help="output interval / CS step [s]")
-    p.add_argument("--solver", choices=("CVode", "Euler"), default="CVode", help="ME solver")
-    p.add_argument("--tolerance", type=float, default=1e-8, help="relative tolerance (CVode)")
-    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="start value (repeatable)")
+    p.add_argument("--step", type=float, default=None, help="output interval / CS step / Euler step [s]")
+    p.add_argument("--solver", choices=("CVode", "Euler"), default=None, help="ME solver (default CVode)")
+    p.add_argument(
+        "--tolerance", type=float, default=None, help="relative tolerance (CVode; passed to CS FMUs)"
+    )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=DEFAULT_SIMULATE_TIMEOUT,
+        help="wall-time limit [s] (default 300; 0: none)",
+    )
+    p.add_argument(
+        "--set", action="append", metavar="NAME=VALUE", help="start value (repeatable; arrays: 1,2,3)"
+    )
     p.add_argument("--csv", metavar="FILE", help="write the result table as CSV")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
-    p = sub.add_parser("cosim", parents=[common], help="drive a plant FMU with the DME-DA controller")
-    p.add_argument("fmu", metavar="FILE.fmu")
-    p.add_argument("--duration", type=float, default=10.0)
-    p.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
-    p.add_argument("--reference", default="circle", help="line, circle or a reference JSON file")
+    p = sub.add_parser(
+        "cosim", parents=[common], help="co-simulate a system file, or a plant FMU with DME-DA"
+    )
+    p.add_argument("fmu", metavar="FILE.fmu", nargs="?", help="plant FMU driven by the DME-DA controller")
+    p.add_argument("--system", metavar="FILE", help="system file (.toml, .ssd or .ssp)")
+    p.add_argument("--duration", type=float, default=None, help="simulated time [s] (default 10)")
+    p.add_argument("--step", type=float, default=None, help="communication step [s] (default 1e-3)")
+    p.add_argument("--order", choices=("jacobi", "gauss-seidel"), default=None)
+    p.add_argument("--solver", choices=("rk4", "cvode"), default=None, help="master-side ME solver")
+    p.add_argument("--me-step", type=float, default=None, help="RK4 sub-step of ME FMUs [s]")
+    p.add_argument("--tolerance", type=float, default=None, help="CVODE relative tolerance")
+    p.add_argument("--timeout", type=float, default=None, help="wall-time limit [s]")
+    p.add_argument("--reference", default="circle", help="line, circle or a reference JSON file (plant mode)")
     p.add_argument("--disturbance", choices=("constant", "none", "square"), default="constant")
     p.add_argument("--coupling", choices=("zoh", "stage"), default="zoh")
     p.add_argument("--interface", choices=("auto", "ME", "CS"), default="auto")
@@ -88,6 +119,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--compare", action="store_true", help="also run the native simulation and report the difference"
     )
+    p.add_argument("--csv", metavar="FILE", help="write the recorded outputs as CSV")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -115,12 +147,12 @@ def _export(args, config) -> int:
     return 0
 
 
-def _validate(args) -> int:
+def _validate(args: argparse.Namespace) -> int:
     from ..fmu.reader import inspect_fmu
 
     info = inspect_fmu(args.fmu)
 
-    def text():
+    def text() -> str:
         lines = [
             f"{info['path']}: FMI {info['fmi_version']} {', '.join(info['interfaces'])}; "
             f"platforms {', '.join(info['platforms']) or 'none'}"
@@ -132,12 +164,43 @@ def _validate(args) -> int:
     return 0 if info["valid"] else 1
 
 
-def _simulate(args) -> int:
-    import numpy as np
+def _write_csv(path: str, columns: dict[str, Any]) -> None:
+    """Write CSV columns atomically (the whole text is built before anything is written)."""
+    from ..io import atomic_write_text
 
-    from ..fmu.simulate import simulate_with_fmpy
+    names = list(columns)
+    values = list(columns.values())
+    rows = [",".join(names)]
+    for i in range(len(values[0])):
+        rows.append(",".join(_cell(v[i]) for v in values))
+    atomic_write_text(path, "\n".join(rows) + "\n")
 
-    starts = {k: float(v) for k, v in _pairs(args.set, "--set").items()} if args.set else {}
+
+def _cell(v: Any) -> str:
+    if isinstance(v, (bool,)) or type(v).__name__ == "bool_":
+        return "1" if v else "0"
+    if isinstance(v, float) or type(v).__name__.startswith("float"):
+        return f"{float(v):.12g}"
+    if isinstance(v, (str, bytes)):
+        text = v.decode() if isinstance(v, bytes) else v
+        return '"' + text.replace('"', '""') + '"'
+    return str(v)
+
+
+def _final(res: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for n in res.dtype.names:
+        v = res[n][-1]
+        out[n] = v.tolist() if hasattr(v, "tolist") else v
+        if isinstance(out[n], bytes):
+            out[n] = out[n].decode()
+    return out
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from ..fmu.simulate import result_columns, simulate_with_fmpy
+
+    starts = _pairs(args.set, "--set")
     res = simulate_with_fmpy(
         args.fmu,
         duration=args.duration,
@@ -145,73 +208,119 @@ def _simulate(args) -> int:
         solver=args.solver,
         tolerance=args.tolerance,
         start_values=starts,
+        interface=args.interface,
+        timeout=args.timeout or None,
     )
-    if args.csv:
-        from ..io import atomic_path
-
-        names = res.dtype.names
-        with atomic_path(args.csv) as tmp:
-            np.savetxt(
-                tmp,
-                np.column_stack([res[n] for n in names]),
-                delimiter=",",
-                header=",".join(names),
-                comments="",
-                fmt="%.12g",
-            )
-    final = {n: float(res[n][-1]) for n in res.dtype.names}
+    final = _final(res)
+    columns = result_columns(res)
     payload = {
         "fmu": args.fmu,
         "samples": int(res.size),
         "t_start": float(res["time"][0]),
         "t_end": float(res["time"][-1]),
         "final": final,
+        "columns": list(columns),
         "csv": args.csv,
     }
-    emit(
-        args,
-        payload,
-        lambda: "\n".join(
-            [f"{args.fmu}: {res.size} samples to t = {final['time']:g} s"]
-            + [f"  {k} = {v:.9g}" for k, v in final.items() if k != "time"]
-        ),
-    )
+    if args.csv:
+        _write_csv(args.csv, columns)
+
+    def text() -> str:
+        lines = [f"{args.fmu}: {res.size} samples to t = {final['time']:g} s"]
+        return "\n".join(lines + [f"  {k} = {_show(v)}" for k, v in final.items() if k != "time"])
+
+    emit(args, payload, text)
     return 0
 
 
-def _cosim(args, config) -> int:
+def _show(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.9g}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_show(x) for x in v) + "]"
+    return str(v)
+
+
+def _system(args: argparse.Namespace, config: Any) -> int:
+    from ..fmu.systemfile import load_system
+
+    if args.fmu:
+        raise FMUInputError("give either a plant FMU or --system FILE, not both")
+    for flag in ("map", "compare"):
+        if getattr(args, flag):
+            raise FMUInputError(
+                f"--{flag} applies to the plant mode (dmeda fmu cosim FILE.fmu), not to --system"
+            )
+    overrides = {"order": args.order, "solver": args.solver, "me_step": args.me_step}
+    overrides.update({"tolerance": args.tolerance, "timeout": args.timeout})
+    if args.coupling != "zoh":
+        overrides["coupling"] = args.coupling
+    system, defaults = load_system(args.system, config, **overrides)
+    with system:
+        duration = args.duration if args.duration is not None else defaults.get("duration", 10.0)
+        step = args.step if args.step is not None else defaults.get("step", 1e-3)
+        res = system.run(duration, step, start_time=float(defaults.get("start_time", 0.0)))
+    payload = {"system": args.system, **res.to_dict(), "csv": args.csv}
+    discarded = res.stopped is not None and res.stopped["kind"] == "discard"
+    if args.csv and not discarded:
+        _write_csv(args.csv, res.columns())
+    if res.stopped is not None:
+        sys.stderr.write(f"dmeda fmu cosim: stopped early: {res.stopped['message']}\n")
+
+    def text() -> str:
+        m = res.meta
+        head = f"{args.system}: {m['steps']} steps of h = {m['step']:g} s ({m['order']}, {m['coupling']})"
+        sps = m["steps_per_second"]
+        lines = [head + (f", {sps:.0f} steps/s" if sps else "")]
+        return "\n".join(lines + [f"  {k} = {_show(v)}" for k, v in res.final().items()])
+
+    emit(args, payload, text)
+    return 1 if discarded else 0
+
+
+def _cosim(args: argparse.Namespace, config: Any) -> int:
     import numpy as np
 
     from ..fmu.export import build_closed_loop
     from ..fmu.master import cosimulate
 
+    if args.system:
+        return _system(args, config)
+    if not args.fmu:
+        raise FMUInputError("give a plant FMU or --system FILE")
     mapping = _pairs(args.map, "--map")
+    duration = 10.0 if args.duration is None else args.duration
+    step = 1e-3 if args.step is None else args.step
     loop = build_closed_loop(args.reference, config, args.disturbance)
     res = cosimulate(
         args.fmu,
         loop,
-        duration=args.duration,
-        step=args.step,
+        duration=duration,
+        step=step,
         coupling=args.coupling,
         interface=args.interface,
         mapping=mapping,
+        solver=args.solver or "rk4",
+        order=args.order or "jacobi",
     )
     payload = res.to_dict()
     if args.compare:
         from ..models.simulate import simulate
 
-        nat = simulate(loop, res.t[-1] - res.t[0], args.step, method="rk4")
+        nat = simulate(loop, res.t[-1] - res.t[0], step, method="rk4")
         n = min(nat.t.size, res.t.size)
         payload["native_max_position_difference"] = float(
             np.max(np.hypot(nat.states[:n, 0] - res.states[:n, 0], nat.states[:n, 1] - res.states[:n, 1]))
         )
         payload["native_position_error_max"] = nat.metrics.position_error_max
+    if args.csv:
+        _write_csv(args.csv, dict(res.columns()))
     m = res.metrics
     emit(
         args,
         payload,
         lambda: (
-            f"{args.fmu}: co-simulated {res.meta['steps']} steps of h = {args.step:g} s "
+            f"{args.fmu}: co-simulated {res.meta['steps']} steps of h = {step:g} s "
             f"({res.meta['interface']}, {res.meta['coupling']}), {res.meta['steps_per_second']:.0f} steps/s\n"
             f"position_error_max = {m.position_error_max:.6g} m, "
             f"steady_position_error_max = {m.steady_position_error_max:.6g} m"

@@ -365,6 +365,7 @@ class System:
         self.parameters = dict(parameters or {})
         self.start = dict(start or {})
         self.options = options or SystemOptions()
+        self.cleanup: list[Any] = []
         self._checked = False
 
     # ---- context manager --------------------------------------------------------------
@@ -378,6 +379,8 @@ class System:
         """Free every FMU instance and extraction folder (idempotent)."""
         for b in self.blocks.values():
             b.close()
+        while self.cleanup:
+            self.cleanup.pop()()
 
     # ---- checks -----------------------------------------------------------------------
     def _resolve(self, name: str, what: str) -> tuple[Block, str]:

@@ -1,0 +1,215 @@
+"""The connection part of SSP (System Structure and Parameterization) files.
+
+Reads an SSP System Structure Description — a ``.ssd`` file, or the ``SystemStructure.ssd``
+of an ``.ssp`` archive with its FMUs under ``resources/`` — into a
+:class:`~dmeda_ctrl.fmu.systemfile.SystemSpec`: the FMU components of the top-level system
+(``ssd:Component`` with an FMU ``source``), the connections between their connectors
+(``ssd:Connection``) and parameter values bound inline (``ssd:ParameterBindings`` →
+``ssv:ParameterSet``) or from a referenced ``.ssv`` file. Not read (refused with a message
+where it changes the meaning): nested systems, connections to the system's own connectors,
+parameter mappings, signal dictionaries, units/linear transformations on connections.
+
+Archives are checked like FMUs (member names, size and compression-ratio limits) before
+they are extracted into a ``dmeda_fmu_<pid>_*`` temp folder removed with the system. XML
+with a document type declaration (entity expansion) is refused.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+from typing import Any
+
+from dmeda_ctrl.errors import FMUInputError, LimitError
+from dmeda_ctrl.io import read_bytes_file
+
+from .reader import _DECODE_ERRORS, TEMP_PREFIX, check_archive_sizes, check_members
+from .systemfile import SystemSpec
+
+__all__ = ["read_ssp", "read_ssd"]
+
+_FMU_TYPES = ("application/x-fmu-sharedlibrary", None, "")
+
+
+def _local(tag: str) -> str:
+    return tag.rsplit("}", 1)[-1]
+
+
+def _children(el: ET.Element, name: str) -> list[ET.Element]:
+    return [c for c in el if _local(c.tag) == name]
+
+
+def _child(el: ET.Element, name: str) -> ET.Element | None:
+    found = _children(el, name)
+    return found[0] if found else None
+
+
+def _parse(path: Path) -> ET.Element:
+    data = read_bytes_file(path, "SSP file", error=FMUInputError)
+    if b"<!DOCTYPE" in data or b"<!ENTITY" in data:
+        raise FMUInputError(f"{path.name}: XML document type declarations are not accepted")
+    try:
+        return ET.fromstring(data)
+    except ET.ParseError as exc:
+        raise FMUInputError(f"{path.name}: not valid XML ({exc})") from None
+
+
+def _value(el: ET.Element, where: str) -> Any:
+    for typed in el:
+        kind, raw = _local(typed.tag), typed.get("value")
+        if raw is None:
+            continue
+        try:
+            if kind in ("Real", "Float64", "Float32"):
+                return float(raw)
+            if kind in ("Integer", "Enumeration") or kind.startswith(("Int", "UInt")):
+                return int(raw)
+            if kind == "Boolean":
+                return raw.strip().lower() in ("true", "1")
+            if kind == "String":
+                return raw
+        except ValueError:
+            raise FMUInputError(f"{where}: bad {kind} value {raw!r}") from None
+    raise FMUInputError(f"{where}: parameter without a supported typed value")
+
+
+def _parameter_set(root: ET.Element, where: str) -> dict[str, Any]:
+    pset = root if _local(root.tag) == "ParameterSet" else _child(root, "ParameterSet")
+    if pset is None:
+        raise FMUInputError(f"{where}: no ssv:ParameterSet")
+    params = _child(pset, "Parameters")
+    out = {}
+    for p in _children(params, "Parameter") if params is not None else []:
+        name = p.get("name")
+        if not name:
+            raise FMUInputError(f"{where}: ssv:Parameter without a name")
+        out[name] = _value(p, f"{where}: parameter {name}")
+    return out
+
+
+def _bindings(comp: ET.Element, base: Path, inst: str, where: str) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    holder = _child(comp, "ParameterBindings")
+    for binding in _children(holder, "ParameterBinding") if holder is not None else []:
+        if _child(binding, "ParameterMapping") is not None:
+            raise FMUInputError(f"{where}: component {inst}: parameter mappings are not supported")
+        prefix = binding.get("prefix", "")
+        source = binding.get("source")
+        if source:
+            values = _parameter_set(_parse(_resolve(base, source, where)), f"{where}: {source}")
+        else:
+            inline = _child(binding, "ParameterValues")
+            if inline is None:
+                continue
+            values = _parameter_set(inline, f"{where}: component {inst}")
+        for name, value in values.items():
+            name = name[len(prefix) :] if prefix and name.startswith(prefix) else name
+            out[f"{inst}.{name}"] = value
+    return out
+
+
+def _resolve(base: Path, source: str, where: str) -> Path:
+    if "://" in source and not source.startswith("file:"):
+        raise FMUInputError(f"{where}: only relative sources are supported, got {source!r}")
+    source = source.removeprefix("file:")
+    path = (base / source).resolve()
+    if base.resolve() not in path.parents and path != base.resolve():
+        raise FMUInputError(f"{where}: source {source!r} leaves the SSP folder")
+    return path
+
+
+def read_ssd(path: str | os.PathLike[str], base: Path | None = None) -> SystemSpec:
+    """Read the components, connections and parameter values of a ``.ssd`` file.
+
+    Parameters
+    ----------
+    path : path
+        The System Structure Description.
+    base : Path, optional
+        Folder component sources are relative to (default: the file's folder).
+
+    Returns
+    -------
+    SystemSpec
+    """
+    path = Path(path)
+    where = path.name
+    root = _parse(path)
+    if _local(root.tag) != "SystemStructureDescription":
+        raise FMUInputError(f"{where}: not an SSP System Structure Description (root {_local(root.tag)})")
+    system = _child(root, "System")
+    if system is None:
+        raise FMUInputError(f"{where}: no ssd:System")
+    base = base or path.resolve().parent
+    spec = SystemSpec(source=path)
+    elements = _child(system, "Elements")
+    for comp in list(elements) if elements is not None else []:
+        kind, inst = _local(comp.tag), comp.get("name", "")
+        if kind == "System":
+            raise FMUInputError(f"{where}: nested system {inst!r} is not supported")
+        if kind != "Component":
+            continue
+        if comp.get("type") not in _FMU_TYPES or not comp.get("source"):
+            raise FMUInputError(f"{where}: component {inst!r} is not an FMU (type {comp.get('type')!r})")
+        spec.fmus[inst] = {"path": _resolve(base, comp.get("source", ""), where), "interface": "auto"}
+        spec.parameters.update(_bindings(comp, base, inst, where))
+    connections = _child(system, "Connections")
+    for c in _children(connections, "Connection") if connections is not None else []:
+        a, b = c.get("startElement"), c.get("endElement")
+        if not a or not b:
+            raise FMUInputError(
+                f"{where}: connection {c.get('startConnector')} -> {c.get('endConnector')} uses a connector "
+                "of the system itself; only connections between components are supported"
+            )
+        if _child(c, "LinearTransformation") is not None or _child(c, "MapTransformation") is not None:
+            raise FMUInputError(
+                f"{where}: connection {a}.{c.get('startConnector')}: transformations are not supported"
+            )
+        spec.connections.append((f"{a}.{c.get('startConnector')}", f"{b}.{c.get('endConnector')}"))
+    return spec
+
+
+def read_ssp(path: str | os.PathLike[str]) -> SystemSpec:
+    """Read an ``.ssd`` file or an ``.ssp`` archive.
+
+    Parameters
+    ----------
+    path : path
+        ``.ssd`` or ``.ssp``.
+
+    Returns
+    -------
+    SystemSpec
+        For an archive, ``cleanup`` removes its extraction folder.
+    """
+    path = Path(path)
+    if path.suffix.lower() == ".ssd":
+        if not path.is_file():
+            raise FMUInputError(f"SSP file not found: {path}")
+        return read_ssd(path)
+    if not path.is_file():
+        raise FMUInputError(f"SSP file not found: {path}")
+    root = Path(tempfile.mkdtemp(prefix=f"{TEMP_PREFIX}{os.getpid()}_ssp_"))
+    try:
+        try:
+            with zipfile.ZipFile(path) as zf:
+                check_members(zf.namelist(), path.name)
+                check_archive_sizes(zf, path.name)
+                if "SystemStructure.ssd" not in zf.namelist():
+                    raise FMUInputError(f"{path.name}: SystemStructure.ssd is missing from the archive")
+                zf.extractall(root)
+        except (FMUInputError, LimitError):
+            raise
+        except _DECODE_ERRORS as exc:
+            raise FMUInputError(f"{path.name}: not a valid SSP archive ({exc})") from None
+        spec = read_ssd(root / "SystemStructure.ssd", base=root)
+    except BaseException:
+        shutil.rmtree(root, ignore_errors=True)
+        raise
+    spec.source = path
+    spec.cleanup.append(lambda: shutil.rmtree(root, ignore_errors=True))
+    return spec
