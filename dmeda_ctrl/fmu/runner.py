@@ -276,11 +276,11 @@ def _loop_zoh(plan: _Plan, recs: list[Any], wall: float) -> tuple[int, dict[str,
                 arr[k] = view
             last = k
             if gs:
-                for i, (p, a) in enumerate(zip(pre, advance)):
+                for i, (p, a) in enumerate(zip(pre, advance)):  # noqa: B007 - i read on FMUStop
                     p(k, t)
                     a(k, t, h)
             else:
-                for i, a in enumerate(advance):
+                for i, a in enumerate(advance):  # noqa: B007 - i read on FMUStop
                     a(k, t, h)
             if not (k + 1) % _CHECK_EVERY:
                 check_finite(plan.grid, floats, k)

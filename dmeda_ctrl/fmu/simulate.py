@@ -103,7 +103,7 @@ def check_start_values(
                 f"{source}: start value of {name!r} cannot be set ({var.causality}, initial={var.initial or 'calculated'})"
             )
         if var.size > 1 and isinstance(value, str):
-            value = [v for v in value.replace(",", " ").split()]
+            value = value.replace(",", " ").split()
         out[name] = check_value(var, value, f"{source}: start value of {name!r}")
     return out
 
