@@ -822,6 +822,40 @@ class FMUAdapter:
                 self._cs2_outcome(status, t, h)
         self.time = t + h
 
+    def cs_stepper(self, buf: ValueBuffer) -> Callable[[int, float, float], None]:
+        """A fused ``f(k, t, h)``: ``doStep`` from *t* by *h*, then read *buf* (one Python call).
+
+        Parameters
+        ----------
+        buf : ValueBuffer
+            Output buffer read after the step.
+
+        Returns
+        -------
+        callable
+        """
+        get, what = self._accessor(buf, True)
+        if self.fmi3 or buf.type in ("String", "Boolean") or buf.n_vr == 0:
+            step, read = self.do_step, self.getter(buf)
+
+            def generic(k: int, t: float, h: float) -> None:
+                step(t, h)
+                read()
+
+            return generic
+        do, c, vr, nvr, vals = self._do_step, self._c, buf.vr, buf.n_vr, buf.values
+        outcome, check = self._cs2_outcome, self._check
+
+        def fmi2_step(k: int, t: float, h: float) -> None:
+            status = do(c, t, h, 1)
+            if status > 1:
+                outcome(status, t, h)
+            status = get(c, vr, nvr, vals)
+            if status > 1:
+                check(status, what)
+
+        return fmi2_step
+
     def _cs3_outcome(self, status: int, t: float, h: float) -> None:
         term, early, last = self._flags[1].value, self._flags[2].value, self._real.value
         if status > 2:

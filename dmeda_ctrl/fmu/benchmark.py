@@ -1,10 +1,30 @@
-"""Benchmark: co-simulation master steps per second vs native compiled simulation.
+"""Benchmark of the co-simulation master: steps per second and overhead against a hand loop.
 
-Run ``python -c "from dmeda_ctrl.fmu.benchmark import cosim_benchmark as b; print(b())"``.
+Cases (all at the same communication step, on the toolbox's plant FMU):
+
+- ``cs_fmu``: one FMI 2.0 CS FMU alone in a :class:`~dmeda_ctrl.fmu.system.System`;
+- ``me_fmu``: one FMI 3.0 ME FMU alone (the master's RK4, one sub-step per step);
+- ``system_cs``: the plant+controller system — the CS plant, the DME-DA controller as a
+  native block and the square-wave disturbance as a signal block (:func:`cosimulate`);
+- ``system_me``: the same with the ME plant;
+- ``hand_loop``: the same plant+controller computation written by hand over FMPy's
+  low-level calls (``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` of an ``FMU2Slave``) with
+  preallocated value references and buffers, the disturbance tabulated once and the same
+  fused controller step Function;
+- ``native``: the toolbox's compiled native RK4 closed loop (:mod:`dmeda_ctrl.models.simulate`).
+
+``overhead_ratio`` = time per step of ``system_cs`` / time per step of ``hand_loop`` (the
+target is ≤ 1.3). The master's times are its stepping loop (``loop_seconds``), the hand
+loop's likewise; each case is the best of *repeats* runs. Timings on a shared machine are
+noisy; compare ratios from one run.
+
+Run ``dmeda bench fmu`` or ``python -c "from dmeda_ctrl.fmu.benchmark import
+cosim_benchmark as b; print(b())"``.
 """
 
 from __future__ import annotations
 
+import math
 import tempfile
 import time
 from pathlib import Path
@@ -15,31 +35,135 @@ import numpy as np
 from dmeda_ctrl.errors import BenchmarkError
 from dmeda_ctrl.options import require_positive
 
-__all__ = ["cosim_benchmark"]
+__all__ = ["cosim_benchmark", "hand_loop"]
+
+
+def hand_loop(fmu_path: str | Path, loop: Any, duration: float, step: float) -> dict[str, Any]:
+    """The plant+controller co-simulation written by hand over FMPy's low-level FMI 2 calls.
+
+    Parameters
+    ----------
+    fmu_path : path
+        FMI 2.0 CS plant FMU.
+    loop : ClosedLoop
+        Closed loop providing controller, parameters and disturbance profile.
+    duration, step : float
+        Simulated time and communication step [s].
+
+    Returns
+    -------
+    dict
+        ``loop_seconds``, ``steps``, ``states`` (final plant state), ``position``
+        (x, y history for the cross-check).
+    """
+    import ctypes
+
+    from fmpy.fmi2 import FMU2Slave
+
+    from dmeda_ctrl.models.evaluate import BufferedFunction
+    from dmeda_ctrl.models.plant import PLANT_DISTURBANCES, PLANT_INPUTS, PLANT_STATES
+
+    from .blocks import _as_block_function, _fused_step
+    from .master import controller_function
+    from .reader import open_fmu
+
+    n = int(math.ceil(duration / step - 1e-9))
+    t0 = float(loop.t0)
+    grid = t0 + step * np.arange(n + 1)
+    w = np.ascontiguousarray(loop.disturbance.profile.sample(grid))
+    ctrl = BufferedFunction(_fused_step(_as_block_function(controller_function(loop)), step))
+    x0 = loop.x0()
+    ctrl.args[0][:] = x0[5 : loop.n_core]
+    ctrl.args[3][:] = loop.p0
+    u, tbuf, tau, x, x_next = ctrl.args[1], ctrl.args[2], ctrl.res[0], ctrl.args[0], ctrl.res[1]
+    with open_fmu(fmu_path, interface="CS") as h:
+        md = h.model_description
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(h.directory), modelIdentifier=h.model_identifier)
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=t0)
+        vr_out = (ctypes.c_uint32 * 5)(*[h.vr(s) for s in PLANT_STATES.names])
+        vr_in = (ctypes.c_uint32 * 7)(*[h.vr(s) for s in PLANT_INPUTS.names + PLANT_DISTURBANCES.names])
+        out_c, in_c = (ctypes.c_double * 5)(), (ctypes.c_double * 7)()
+        meas, inp = np.ctypeslib.as_array(out_c), np.ctypeslib.as_array(in_c)
+        start = (ctypes.c_double * 5)(*x0[:5])
+        fmu.fmi2SetReal(fmu.component, vr_out, 5, start)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmu.fmi2GetReal(fmu.component, vr_out, 5, out_c)
+        rec_meas, rec_x, rec_tau = np.empty((n + 1, 5)), np.empty((n + 1, x.size)), np.empty((n + 1, 2))
+        c, set_real, do_step, get_real = fmu.component, fmu.fmi2SetReal, fmu.fmi2DoStep, fmu.fmi2GetReal
+        began = time.perf_counter()
+        for k in range(n):
+            t = t0 + k * step
+            u[:] = meas
+            tbuf[0] = t
+            ctrl()
+            rec_meas[k] = meas
+            rec_x[k] = x
+            rec_tau[k] = tau
+            inp[:2] = tau
+            inp[2:] = w[k]
+            set_real(c, vr_in, 7, in_c)
+            do_step(c, t, step, 1)
+            get_real(c, vr_out, 5, out_c)
+            x[:] = x_next
+        seconds = time.perf_counter() - began
+        rec_meas[n] = meas
+        fmu.terminate()
+        fmu.freeInstance()
+    return {
+        "loop_seconds": seconds,
+        "steps": n,
+        "states": rec_meas[-1].copy(),
+        "position": rec_meas[:, :2].copy(),
+    }
+
+
+def _best(fn: Any, repeats: int) -> tuple[float, Any]:
+    best, out = float("inf"), None
+    for _ in range(repeats):
+        res = fn()
+        seconds = res["loop_seconds"] if isinstance(res, dict) else res.meta["loop_seconds"]
+        if seconds < best:
+            best, out = seconds, res
+    return best, out
+
+
+def _alone(path: Path, duration: float, step: float) -> dict[str, Any]:
+    from .blocks import FMUBlock
+    from .system import System
+
+    with System([FMUBlock("plant", path)]) as s:
+        res = s.run(duration, step)
+    return {"loop_seconds": res.meta["loop_seconds"], "steps": res.meta["steps"]}
 
 
 def cosim_benchmark(
-    duration: float = 5.0, step: float = 1e-3, reference: str = "circle", repeats: int = 1, config=None
+    duration: float = 5.0, step: float = 1e-3, reference: str = "circle", repeats: int = 3, config: Any = None
 ) -> dict[str, Any]:
-    """Steps/s of the master on the plant FMU (ME and CS) and of native compiled RK4, side by side.
+    """Steps/s of the master (one CS FMU, one ME FMU, plant+controller) beside the hand loop and native.
 
     Parameters
     ----------
     duration : float
         Simulated time per run [s].
     step : float
-        Communication step = native RK4 step [s].
+        Communication step = native RK4 step = the CS FMU's internal step [s].
     reference : str
         Reference of the closed loop.
     repeats : int
         Runs per case; the best (fastest) is reported.
+    config : Config, optional
+        Configuration of the closed loop.
 
     Returns
     -------
     dict
-        ``cases``: per case steps/s, wall seconds, max position difference to native;
-        ``native_steps_per_second``; ``ratio_native_to_master`` per case.
+        ``cases`` (steps/s, µs per step, loop seconds), ``overhead_ratio`` (system_cs /
+        hand_loop per step), ``hand_vs_master_max_position_difference_m`` and
+        ``master_vs_native_max_position_difference_m``.
     """
+    from dmeda_ctrl.models.disturbance import square_wave
     from dmeda_ctrl.models.simulate import fixed_step_simulator, simulate
 
     from .export import build_closed_loop, export_plant_fmu
@@ -49,49 +173,65 @@ def cosim_benchmark(
     step = require_positive("step", step)
     if int(repeats) < 1:
         raise BenchmarkError(f"repeats must be >= 1, got {repeats!r}")
-    loop = build_closed_loop(reference, config)
+    loop = build_closed_loop(
+        reference, config, disturbance=square_wave(amplitude=5.0, period=1.0, start=0.25)
+    )
     sim = fixed_step_simulator(loop, step)
-    native_best, native = float("inf"), None
-    for _ in range(int(repeats)):
-        t = time.perf_counter()
-        native = simulate(loop, duration, step, method="rk4", simulator=sim)
-        native_best = min(native_best, time.perf_counter() - t)
-    n_steps = native.t.size - 1
-    native_sps = n_steps / native_best
+    native_s, native = _best(lambda: _timed_native(simulate, loop, duration, step, sim), repeats)
     cases: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="dmeda_cosim_bench_") as tmp:
         me = export_plant_fmu(Path(tmp) / "plant_me.fmu", fmi=3).path
         cs = export_plant_fmu(Path(tmp) / "plant_cs.fmu", fmi=2, fixed_step=step).path
-        for name, path, coupling in (
-            ("ME (FMI 3) zoh", me, "zoh"),
-            ("ME (FMI 3) stage-RK4", me, "stage"),
-            ("CS (FMI 2) zoh", cs, "zoh"),
-        ):
-            best, res = float("inf"), None
-            for _ in range(int(repeats)):
-                res = cosimulate(path, loop, duration, step, coupling=coupling)
-                best = min(best, res.meta["loop_seconds"])
-            sps = res.meta["steps"] / best
-            diff = float(
-                np.max(
-                    np.hypot(res.states[:, 0] - native.states[:, 0], res.states[:, 1] - native.states[:, 1])
-                )
-            )
-            cases[name] = {
-                "steps_per_second": sps,
-                "loop_seconds": best,
-                "ratio_native_to_master": native_sps / sps,
-                "max_position_difference_to_native_m": diff,
-            }
+        runs = {
+            "cs_fmu": lambda: _alone(cs, duration, step),
+            "me_fmu": lambda: _alone(me, duration, step),
+            "system_cs": lambda: cosimulate(cs, loop, duration, step),
+            "system_me": lambda: cosimulate(me, loop, duration, step),
+            "hand_loop": lambda: hand_loop(cs, loop, duration, step),
+        }
+        results: dict[str, Any] = {}
+        best: dict[str, float] = {}
+        for _ in range(int(repeats)):  # interleaved: load changes hit every case alike
+            for name, fn in runs.items():
+                seconds, res = _best(fn, 1)
+                if seconds < best.get(name, float("inf")):
+                    best[name], results[name] = seconds, res
+        for name, res in results.items():
+            steps = res["steps"] if isinstance(res, dict) else res.meta["steps"]
+            cases[name] = _row(steps, best[name])
+    cases["native"] = _row(native.t.size - 1, native_s)
+    master, hand = results["system_cs"], results["hand_loop"]
     return {
         "duration": duration,
         "step": step,
-        "steps": n_steps,
         "reference": reference,
-        "native_steps_per_second": native_sps,
-        "native_seconds": native_best,
-        "native_compiled": bool(sim.compiled),
+        "disturbance": loop.disturbance.name,
         "cases": cases,
-        "note": "native = models.simulate rk4 (compiled chunk, incl. output evaluation); "
-        "master = Python loop time only; 2 shared cores, timings noisy",
+        "overhead_ratio": cases["system_cs"]["us_per_step"] / cases["hand_loop"]["us_per_step"],
+        "overhead_target": 1.3,
+        "hand_vs_master_max_position_difference_m": float(
+            np.max(np.abs(master.states[:, :2] - hand["position"]))
+        ),
+        "master_vs_native_max_position_difference_m": float(
+            np.max(np.abs(master.states[:, :2] - native.states[:, :2]))
+        ),
+        "native_compiled": bool(sim.compiled),
+        "note": "master/hand = stepping loop only; native = models.simulate rk4 (compiled, with outputs); "
+        "best of repeats on a shared 2-core machine",
+    }
+
+
+def _timed_native(simulate: Any, loop: Any, duration: float, step: float, sim: Any) -> Any:
+    began = time.perf_counter()
+    res = simulate(loop, duration, step, method="rk4", simulator=sim)
+    res.meta["loop_seconds"] = time.perf_counter() - began
+    return res
+
+
+def _row(steps: int, seconds: float) -> dict[str, Any]:
+    return {
+        "steps": steps,
+        "loop_seconds": seconds,
+        "steps_per_second": steps / seconds if seconds > 0 else None,
+        "us_per_step": 1e6 * seconds / steps if steps else None,
     }

@@ -463,11 +463,12 @@ class FMUBlock(Block):
         if len(setters) == 1:
             s0 = setters[0]
             integ = self.integrator
+            if integ is None:
+                return lambda k, t: s0()
 
             def send_one(k: int, t: float) -> None:
                 s0()
-                if integ is not None:
-                    integ.inputs_changed()
+                integ.inputs_changed()
 
             return send_one
 
@@ -505,13 +506,7 @@ class FMUBlock(Block):
         if self.interface == "CS":
             do_step = self.adapter.do_step
             if len(getters) == 1:
-                g0 = getters[0]
-
-                def step_cs1(k: int, t: float, h: float) -> None:
-                    do_step(t, h)
-                    g0()
-
-                return step_cs1
+                return self.adapter.cs_stepper(self._out_bufs[0])
 
             def step_cs(k: int, t: float, h: float) -> None:
                 do_step(t, h)
@@ -903,18 +898,13 @@ class SignalBlock(Block):
         return self.y, slice(i, i + 1)
 
     def advance(self) -> Callable[[int, float, float], None]:
-        """Move to the next row of the table.
+        """Nothing to do: consumers copy from the table row of each step.
 
         Returns
         -------
         callable
         """
-        y, table, last = self.y, self.table, self.table.shape[0] - 1
-
-        def step(k: int, t: float, h: float) -> None:
-            y[:] = table[min(k + 1, last)]
-
-        return step
+        return _noop3
 
     def records(self) -> list[tuple[str, np.ndarray]]:
         """The signal values.

@@ -17,7 +17,7 @@ import numpy as np
 from dmeda_ctrl.errors import FMUInputError
 
 from .adapter import FMUStop
-from .blocks import Block, FMUBlock, NativeBlock, SignalBlock
+from .blocks import Block, FMUBlock, NativeBlock, SignalBlock, _noop2
 from .events import MEIntegrator
 from .stage import StagePart
 
@@ -109,11 +109,10 @@ class _Plan:
         calls: list[Callable[[int, float], None]] = []
         for _ in range(self.passes):
             for b in self.ft_blocks:
-                calls.append(_pull_send(self.copies[b.name], b.send()))
-                calls.append(b.refresh())
+                calls.append(_fused(self.copies[b.name], b.send(), b.refresh()))
         for b in self.other:
             if self.copies[b.name]:
-                calls.append(_pull_send(self.copies[b.name], b.send()))
+                calls.append(_fused(self.copies[b.name], b.send(), None))
         return calls
 
     def records(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
@@ -175,6 +174,38 @@ def _table_slice_copy(
     copy.spec = (id(d_arr), d_sl, id(table), cols, d_arr, table)  # type: ignore[attr-defined]
     copy.table = True  # type: ignore[attr-defined]
     return copy
+
+
+def _fused(
+    copies: list[Callable[[int], None]],
+    send: Callable[[int, float], None],
+    refresh: Callable[[int, float], None] | None,
+) -> Callable[[int, float], None]:
+    """One call per block and step: the input copies (inlined), send, refresh."""
+    specs = [(c.spec[4], c.spec[1], c.spec[5], c.spec[3], getattr(c, "table", False)) for c in copies]  # type: ignore[attr-defined]
+    plain = tuple((d, ds, s, ss) for d, ds, s, ss, tab in specs if not tab)
+    tables = tuple((d, ds, s, ss) for d, ds, s, ss, tab in specs if tab)
+    snd = None if send is _noop2 else send
+    if len(plain) == 1 and not tables and snd is None and refresh is not None:
+        (d0, ds0, s0, ss0), r = plain[0], refresh
+
+        def copy_refresh(k: int, t: float) -> None:
+            d0[ds0] = s0[ss0]
+            r(k, t)
+
+        return copy_refresh
+
+    def fused(k: int, t: float) -> None:
+        for d, ds, src, ss in plain:
+            d[ds] = src[ss]
+        for d, ds, src, ss in tables:
+            d[ds] = src[k, ss]
+        if snd is not None:
+            snd(k, t)
+        if refresh is not None:
+            refresh(k, t)
+
+    return fused
 
 
 def _pull_send(
@@ -256,7 +287,7 @@ def _initialise(plan: _Plan) -> None:
 def _loop_zoh(plan: _Plan, recs: list[Any], wall: float) -> tuple[int, dict[str, Any] | None, float]:
     exchange = plan.exchange_calls()
     gs = plan.system.options.order == "gauss-seidel"
-    seq = _sequence(plan) if gs else plan.blocks
+    seq = [b for b in (_sequence(plan) if gs else plan.blocks) if not isinstance(b, SignalBlock)]
     advance = [b.advance() for b in seq]
     pre = [_pre_advance(plan, b, gs) for b in seq]
     rec_pairs = [(view, arr) for _, view, arr in recs]
