@@ -431,19 +431,62 @@ def planning(ctx: BenchContext) -> ExperimentResult:
 
 
 def fmu(ctx: BenchContext) -> ExperimentResult:
-    """FMU co-simulation speed (dmeda_ctrl.fmu.benchmark.cosim_benchmark), when available."""
+    """FMU co-simulation speed: steps/s of the master beside the hand loop and native.
+
+    Runs :func:`dmeda_ctrl.fmu.benchmark.cosim_benchmark` (one CS FMU, one ME FMU, the
+    plant+controller systems, a hand loop over FMPy's low-level calls, the native compiled
+    loop) and tabulates steps/s, µs per step and the master's overhead ratio to the hand loop.
+
+    Parameters
+    ----------
+    ctx : BenchContext
+        Bench context (``quick`` shortens the runs).
+
+    Returns
+    -------
+    ExperimentResult
+    """
     try:
         importlib.import_module("dmeda_ctrl.fmu.benchmark")
     except ImportError as exc:
         res = ExperimentResult("fmu", "FMU co-simulation benchmark")
         res.notes.append(f"not run: dmeda_ctrl.fmu.benchmark is not available ({exc})")
         return res
-    data = _call(ctx, "dmeda_ctrl.fmu.benchmark:cosim_benchmark", "fmu", duration=1.0 if ctx.quick else 5.0)
-    rows = [{"quantity": k, "value": v} for k, v in _flat(data).items()]
+    data = _call(
+        ctx,
+        "dmeda_ctrl.fmu.benchmark:cosim_benchmark",
+        "fmu",
+        duration=1.0 if ctx.quick else 5.0,
+        repeats=2 if ctx.quick else 5,
+    )
+    rows = [
+        {
+            "case": name,
+            "steps_per_second": case["steps_per_second"],
+            "us_per_step": case["us_per_step"],
+            "steps": case["steps"],
+        }
+        for name, case in data["cases"].items()
+    ]
+    summary = [
+        {"quantity": "overhead_ratio (system_cs / hand_loop per step)", "value": data["overhead_ratio"]},
+        {"quantity": "overhead_target", "value": data["overhead_target"]},
+        {
+            "quantity": "hand_vs_master_max_position_difference_m",
+            "value": data["hand_vs_master_max_position_difference_m"],
+        },
+        {
+            "quantity": "master_vs_native_max_position_difference_m",
+            "value": data["master_vs_native_max_position_difference_m"],
+        },
+    ]
     return ExperimentResult(
         "fmu",
         "FMU co-simulation speed",
-        [Table("fmu_timing", "cosim_benchmark", rows, timing=True)],
+        [
+            Table("fmu_timing", "Co-simulation master: steps per second", rows, timing=True),
+            Table("fmu_overhead", "Master overhead against the hand loop", summary, timing=True),
+        ],
         data=data,
     )
 

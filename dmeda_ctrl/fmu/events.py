@@ -26,6 +26,7 @@ relative tolerance ``tolerance``; for stiff FMUs).
 from __future__ import annotations
 
 import math
+import time
 from typing import Any, Protocol
 
 import numpy as np
@@ -229,6 +230,28 @@ class MEIntegrator:
         self._z = part.indicators(self.t, part.states()) if part.n_indicators else np.zeros(0)
         self._cvode: Any = None
         self._restart = True
+        #: ``time.perf_counter()`` value after which the integration stops with an error.
+        self.deadline: float | None = None
+        self.timeout: float | None = None
+
+    def set_wall_limit(self, started: float, timeout: float | None) -> None:
+        """Stop with :class:`SimulationError` once *timeout* seconds passed since *started*.
+
+        Parameters
+        ----------
+        started : float
+            ``time.perf_counter()`` at the start of the run.
+        timeout : float or None
+            Wall-time limit [s].
+        """
+        self.timeout = timeout
+        self.deadline = None if timeout is None else started + timeout
+
+    def _check_wall(self) -> None:
+        if self.deadline is not None and time.perf_counter() > self.deadline:
+            raise SimulationError(
+                f"the run exceeded its wall-time limit of {self.timeout:g} s at t = {self.t:.6g} s (--timeout)"
+            )
 
     def inputs_changed(self) -> None:
         """Tell the integrator the held inputs jumped (CVODE restarts from the current point)."""
@@ -294,6 +317,8 @@ class MEIntegrator:
         part, rate = self.part, self.part.rate
         x = part.states()
         while self.t < target - scale:
+            if self.deadline is not None:
+                self._check_wall()
             h = min(self.max_step, target - self.t)
             if target - (self.t + h) <= scale:
                 h = target - self.t
@@ -344,6 +369,7 @@ class MEIntegrator:
         elif self._restart:
             self._cvode.reset(self.t)
         self._restart = False
+        self._check_wall()
         state_event, t_reached = self._cvode.step(self.t, target)
         self.t = t_reached
         self.part.commit(self.t, self._cvode.x.copy())

@@ -261,6 +261,9 @@ def run_system(system: System, t0: float, h: float, n_steps: int) -> SystemResul
     k_done = -1
     try:
         _initialise(plan)
+        for b in plan.blocks:
+            if isinstance(b, FMUBlock) and b.integrator is not None:
+                b.integrator.set_wall_limit(wall, system.options.timeout)
         recs = plan.records()
         if system.options.coupling == "stage":
             k_done, stopped, loop_s = _loop_stage(plan, recs, wall)
@@ -409,6 +412,7 @@ def _loop_stage(plan: _Plan, recs: list[Any], wall: float) -> tuple[int, dict[st
         name="system",
     )
     part.integrator = integ
+    integ.set_wall_limit(wall, o.timeout)
     rec_pairs = [(view, arr) for _, view, arr in recs]
     floats = {key: arr for key, _, arr in recs if arr.dtype.kind == "f"}
     started = time.perf_counter()
