@@ -140,8 +140,9 @@ def test_connection_errors_name_the_connection(conn, message):
 
 def test_shape_double_driving_and_value_errors():
     ss = FMUBlock("ss", cache.reference_fmu("StateSpace", 3))
-    with System([ss, _ft("b")], [("ss.y", "b.Float64_continuous_input")]) as s, pytest.raises(
-        FMUInputError, match=r"shape mismatch \(ss.y \[3\], b.Float64_continuous_input \[\]\)"
+    with (
+        System([ss, _ft("b")], [("ss.y", "b.Float64_continuous_input")]) as s,
+        pytest.raises(FMUInputError, match=r"shape mismatch \(ss.y \[3\], b.Float64_continuous_input \[\]\)"),
     ):
         s.check()
     conns = [
@@ -169,9 +170,12 @@ def test_shape_double_driving_and_value_errors():
         pytest.raises(FMUInputError, match="above the declared maximum 1"),
     ):
         s.check()  # the model description declares e in [0.5, 1]
-    with System([FMUBlock("ball", cache.reference_fmu("BouncingBall", 3))], parameters={"ball.h": 2.0}) as s:
-        with pytest.raises(FMUInputError, match="parameter ball.h: not a parameter"):
-            s.check()
+    ball = FMUBlock("ball", cache.reference_fmu("BouncingBall", 3))
+    with (
+        System([ball], parameters={"ball.h": 2.0}) as s,
+        pytest.raises(FMUInputError, match="ball.h: not a parameter"),
+    ):
+        s.check()
 
 
 def test_one_fmu_without_connections_and_signal_blocks():
