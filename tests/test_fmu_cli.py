@@ -125,3 +125,153 @@ def test_demo_stage_quick(tmp_path):
     assert res["cosim_master_vs_native_max_position_difference_m"] < 1e-4
     summary = json.loads((tmp_path / "fmu" / "fmu_summary.json").read_text())
     assert summary["reference"] == "circle"
+
+
+def _md_rewrite(src, dst, old: bytes, new: bytes):
+    import zipfile
+
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            data = zin.read(info.filename)
+            if info.filename == "modelDescription.xml":
+                assert old in data
+                data = data.replace(old, new)
+            zout.writestr(info.filename, data)
+    return dst
+
+
+def test_simulate_arrays_to_csv_and_json(cli, tmp_path):
+    fmu = cache.reference_fmu("StateSpace", 3)
+    csv = tmp_path / "ss.csv"
+    proc = cli("fmu", "simulate", str(fmu), "--duration", "1", "--step", "0.1", "--csv", str(csv), "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["columns"] == ["time", "y[1]", "y[2]", "y[3]"] and len(out["final"]["y"]) == 3
+    header = csv.read_text().splitlines()[0]
+    assert header == "time,y[1],y[2],y[3]"
+    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    assert data.shape == (11, 4) and np.allclose(data[-1, 1:], out["final"]["y"])
+
+
+@pytest.mark.parametrize(
+    "name, argv, code, message",
+    [
+        ("Feedthrough", ["--set", "Int8_input=1000"], 2, "1000 is outside the Int8 range [-128, 127]"),
+        ("Feedthrough", ["--set", "Boolean_input=2"], 2, "expected a Boolean"),
+        ("Feedthrough", ["--set", "Float64_continuous_output=1"], 2, "cannot be set"),
+        ("BouncingBall", ["--solver", "Euler"], 2, "--solver applies to Model Exchange only"),
+        ("BouncingBall", ["--set", "e=3"], 2, "above the declared maximum 1"),
+        ("Roberts", ["--timeout", "1"], 1, "exceeded the wall-time limit of 1 s"),
+        (
+            "Dahlquist",
+            ["--interface", "cs", "--set", "k=-1e300", "--duration", "1"],
+            1,
+            "diverged at t = 0.2 s",
+        ),
+        ("Clocks", [], 2, "Scheduled Execution is not supported"),
+    ],
+)
+def test_simulate_any_fmu_errors(cli, tmp_path, name, argv, code, message):
+    csv = tmp_path / "out.csv"
+    proc = cli("fmu", "simulate", str(cache.reference_fmu(name, 3)), *argv, "--csv", str(csv))
+    assert proc.returncode == code, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0]
+    assert not csv.exists() and proc.stdout == ""
+
+
+def test_simulate_interface_and_tolerance(cli):
+    fmu = str(cache.reference_fmu("VanDerPol", 3))
+    me = cli("fmu", "simulate", fmu, "--interface", "me", "--tolerance", "1e-10", "--duration", "2", "--json")
+    cs = cli("fmu", "simulate", fmu, "--interface", "CS", "--duration", "2", "--step", "1e-3", "--json")
+    assert me.returncode == 0 and cs.returncode == 0, me.stderr + cs.stderr
+    a, b = json.loads(me.stdout)["final"], json.loads(cs.stdout)["final"]
+    assert a["x0"] == pytest.approx(b["x0"], abs=2e-2)  # CS: the FMU's own fixed-step forward Euler
+
+
+def test_simulate_refuses_negative_mass_via_declared_min(cli, tmp_path):
+    """Physical parameters with a declared min are range-checked (here min injected into the plant)."""
+    bad = _md_rewrite(
+        cache.plant_fmu(2),
+        tmp_path / "plant.fmu",
+        b'initial="exact"><Real start="20.0"/>',
+        b'initial="exact"><Real start="20.0" min="1e-06"/>',
+    )
+    proc = cli("fmu", "simulate", str(bad), "--set", "mass=-20", "--duration", "0.1")
+    assert (
+        proc.returncode == 2
+        and "start value of 'mass': -20 is below the declared minimum 1e-06" in proc.stderr
+    )
+
+
+def test_exported_plant_declares_min_for_mass(cli):
+    from dmeda_ctrl.fmu.adapter import describe_variables
+
+    with __import__("dmeda_ctrl.fmu.reader", fromlist=["open_fmu"]).open_fmu(cache.plant_fmu(2)) as h:
+        mass = describe_variables(h.model_description)["mass"]
+    if mass.min is None:
+        pytest.skip(
+            "the exporter does not declare min for physical parameters yet (export engineer's change)"
+        )
+    proc = cli("fmu", "simulate", str(cache.plant_fmu(2)), "--set", "mass=-20")
+    assert proc.returncode == 2 and "below the declared minimum" in proc.stderr
+
+
+def test_cosim_system_file_cli(cli, tmp_path):
+    plant = tmp_path / "robot.fmu"
+    plant.write_bytes(cache.plant_fmu(2).read_bytes())
+    lines = [
+        "[fmus]",
+        'plant = "robot.fmu"',
+        "[blocks]",
+        'ctrl = { kind = "dmeda-controller", reference = "line" }',
+    ]
+    for n in ("x", "y", "theta", "v", "omega"):
+        lines += ["[[connections]]", f'from = "plant.{n}"', f'to = "ctrl.{n}"']
+    for n in ("tau_r", "tau_l"):
+        lines += ["[[connections]]", f'from = "ctrl.{n}"', f'to = "plant.{n}"']
+    lines += ["[simulation]", "step = 1e-3", "duration = 0.3"]
+    toml = tmp_path / "sys.toml"
+    toml.write_text("\n".join(lines) + "\n")
+    csv = tmp_path / "out.csv"
+    proc = cli("fmu", "cosim", "--system", str(toml), "--csv", str(csv), "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["samples"] == 301 and out["complete"] and out["meta"]["order"] == "jacobi"
+    header = csv.read_text().splitlines()[0].split(",")
+    assert header[0] == "time" and {"plant.x", "plant.omega", "ctrl.tau_r", "ctrl.tau_l"} <= set(header)
+    proc = cli(
+        "fmu",
+        "cosim",
+        "--system",
+        str(toml),
+        "--step",
+        "0.001",
+        "--duration",
+        "0.1",
+        "--order",
+        "gauss-seidel",
+    )
+    assert proc.returncode == 0 and "gauss-seidel" in proc.stdout
+
+
+def test_cosim_diverged_run_exits_1_without_output(cli, tmp_path):
+    csv = tmp_path / "c.csv"
+    proc = cli("fmu", "cosim", str(cache.plant_fmu(2)), "--duration", "2", "--step", "0.5", "--csv", str(csv))
+    assert proc.returncode == 1 and "diverged at t =" in proc.stderr and not csv.exists()
+
+
+def test_validate_reports_crc_damage_as_bad_fmu(cli, tmp_path):
+    import zipfile
+
+    src = cache.plant_fmu(2)
+    dst = tmp_path / "crc.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_STORED) as zout:
+        for info in zin.infolist():
+            zout.writestr(info.filename, zin.read(info.filename))
+    raw = bytearray(dst.read_bytes())
+    pos = raw.find(b"\x7fELF")
+    raw[pos + 1000] ^= 0x01  # the stored binary: reads fine, CRC differs
+    dst.write_bytes(bytes(raw))
+    proc = cli("fmu", "validate", str(dst))
+    assert proc.returncode == 2 and "corrupt FMU archive (CRC mismatch in member 'binaries/" in proc.stderr

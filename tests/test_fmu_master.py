@@ -211,3 +211,63 @@ def test_controller_function_with_command_delay_signal_at_zero_delay():
     res = cosimulate(cache.plant_fmu(3), loop, duration=1.0, step=1e-3, coupling="stage")
     native = simulate(loop, 1.0, 1e-3, method="rk4")
     assert np.max(np.abs(res.states - native.states)) < 1e-10
+
+
+def test_torques_mapped_onto_parameters_are_refused():
+    """Driving a foreign FMU's parameters (here mass/inertia) is a connection error, not a 5748 m run."""
+    from dmeda_ctrl.fmu.master import cosimulate
+
+    loop = cache.closed_loop("line")
+    with pytest.raises(
+        FMUInputError, match=r"connection ctrl.tau_r -> plant.mass: target plant.mass is a parameter"
+    ):
+        cosimulate(cache.plant_fmu(2), loop, duration=0.1, mapping={"tau_r": "mass", "tau_l": "inertia"})
+
+
+def test_start_values_are_not_forced_onto_calculated_outputs(tmp_path):
+    """An output that is not a settable state (initial=calculated) keeps the FMU's own start."""
+    import zipfile
+
+    from dmeda_ctrl.fmu.master import cosimulate
+
+    src, dst = cache.plant_fmu(2), tmp_path / "calc.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            data = zin.read(info.filename)
+            if info.filename == "modelDescription.xml":
+                old = b'causality="output" variability="continuous" initial="exact"><Real start="0.0"/>'
+                new = b'causality="output" variability="continuous" initial="calculated"><Real/>'
+                assert data.count(old) == 5
+                data = data.replace(old, new, 1)  # only x
+            zout.writestr(info.filename, data)
+    loop = cache.closed_loop("line")
+    res = cosimulate(dst, loop, duration=0.5, step=1e-3)
+    assert res.meta["start_values_skipped"] == ["x"]
+    ref = cosimulate(cache.plant_fmu(2), loop, duration=0.5, step=1e-3)
+    assert np.max(np.abs(res.states - ref.states)) < 1e-12  # x0 of the line reference is 0: same run
+
+
+def test_a_diverged_cosimulation_is_an_error():
+    """h = 0.5 s is far outside the loop's sampled-data stability: DivergenceError, not 1850 m with exit 0."""
+    from dmeda_ctrl.errors import DivergenceError
+    from dmeda_ctrl.fmu.master import cosimulate, position_error_bound
+
+    loop = cache.closed_loop("circle")
+    with pytest.raises(DivergenceError, match=r"diverged at t = .* s: .*exceeds the bound") as err:
+        cosimulate(cache.plant_fmu(2), loop, duration=2.0, step=0.5)
+    assert err.value.t is not None and err.value.t <= 2.0
+    ok = cosimulate(cache.plant_fmu(2), loop, duration=1.0, step=1e-3)
+    assert ok.metrics.position_error_max < 0.05 * position_error_bound(ok)
+
+
+def test_me_plant_with_cvode_agrees_with_rk4():
+    from dmeda_ctrl.fmu.master import cosimulate
+
+    loop = cache.closed_loop("circle")
+    a = cosimulate(cache.plant_fmu(3), loop, duration=1.0, step=1e-3, solver="rk4")
+    b = cosimulate(cache.plant_fmu(3), loop, duration=1.0, step=1e-3, solver="cvode", tolerance=1e-10)
+    assert b.meta["solver"] == "cvode"
+    # RK4 at 1 ms vs CVODE at rtol 1e-10 on the same held torques: 4e-10 after one step,
+    # 3e-6 after 1 s (RK4's O(h^5) local error, carried on by the feedback loop)
+    d = np.abs(a.states[:, :5] - b.states[:, :5])
+    assert np.max(d[1]) < 1e-8 and np.max(d) < 1e-5

@@ -71,7 +71,7 @@ def hand_loop(fmu_path: str | Path, loop: Any, duration: float, step: float) -> 
     t0 = float(loop.t0)
     grid = t0 + step * np.arange(n + 1)
     w = np.ascontiguousarray(loop.disturbance.profile.sample(grid))
-    ctrl = BufferedFunction(_fused_step(_as_block_function(controller_function(loop)), step))
+    ctrl = BufferedFunction(_fused_step(_as_block_function(controller_function(loop)), step, "euler"))
     x0 = loop.x0()
     ctrl.args[0][:] = x0[5 : loop.n_core]
     ctrl.args[3][:] = loop.p0

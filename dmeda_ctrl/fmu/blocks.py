@@ -611,6 +611,10 @@ class NativeBlock(Block):
         Names of the entries of ``p``.
     x0, p0 : array-like
         Initial states and parameter values.
+    discretization : {"rk4", "euler"}
+        How the states advance over a communication step with the inputs held: one RK4
+        step (the ODE with held inputs, accurately) or one forward-Euler step (the
+        sampled-data controller a digital implementation runs).
     """
 
     kind = "native"
@@ -625,8 +629,12 @@ class NativeBlock(Block):
         parameters: Sequence[str] = (),
         x0: Any = None,
         p0: Any = None,
+        discretization: str = "rk4",
     ) -> None:
         super().__init__(name)
+        if discretization not in ("rk4", "euler"):
+            raise ModelError(f"{name}: discretization must be rk4 or euler, got {discretization!r}")
+        self.discretization = discretization
         if function.n_in() != 4 or function.n_out() != 2:
             raise ModelError(f"{name}: a native block needs f(x, u, t, p) -> (y, xdot), got {function}")
         sizes = [function.nnz_in(i) for i in range(4)]
@@ -710,7 +718,9 @@ class NativeBlock(Block):
             Unused.
         """
         self.stage = options.get("coupling") == "stage"
-        fn = BufferedFunction(self.function if self.stage else _fused_step(self.function, h))
+        fn = BufferedFunction(
+            self.function if self.stage else _fused_step(self.function, h, self.discretization)
+        )
         self.stepper = fn
         fn.args[0][:] = self.x0
         fn.args[3][:] = self.p
@@ -811,8 +821,8 @@ def _float_var(name: str, causality: str) -> VariableInfo:
     return VariableInfo(name, 0, "Float64", causality, "tunable", None, (), None, None, None)
 
 
-def _fused_step(f: ca.Function, h: float) -> ca.Function:
-    """``step(x, u, t, p) -> (y(x, u, t), x_next)``: outputs and one RK4 step with u held."""
+def _fused_step(f: ca.Function, h: float, discretization: str = "rk4") -> ca.Function:
+    """``step(x, u, t, p) -> (y(x, u, t), x_next)``: outputs and one RK4 (or Euler) step with u held."""
     x, u = ca.SX.sym("x", f.nnz_in(0)), ca.SX.sym("u", f.nnz_in(1))
     t, p = ca.SX.sym("t"), ca.SX.sym("p", f.nnz_in(3))
     y, _ = f(x, u, t, p)
@@ -820,7 +830,12 @@ def _fused_step(f: ca.Function, h: float) -> ca.Function:
     def rate(xx: Any, tt: Any) -> Any:
         return f(xx, u, tt, p)[1]
 
-    x_next = rk4_expr(rate, x, t, h) if f.nnz_in(0) else x
+    if not f.nnz_in(0):
+        x_next = x
+    elif discretization == "euler":
+        x_next = x + h * rate(x, t)
+    else:
+        x_next = rk4_expr(rate, x, t, h)
     return ca.Function(
         f"{f.name()}_step", [x, u, t, p], [y, x_next], ["x", "u", "t", "p"], ["y", "x_next"], {"cse": True}
     )
@@ -923,6 +938,12 @@ def controller_block(loop: Any, name: str = "ctrl", p: Any = None, x0: Any = Non
     ``tau_r, tau_l``; states the closed loop's states after the plant's (ESO, controller
     states); parameters the closed loop's parameter vector (named by its layout).
 
+    Between communication points the controller states advance by forward Euler — the
+    sampled-data controller a digital implementation runs. Measured on the circle
+    reference at h = 1 ms against the continuous loop (CVODES): 2.0e-6 m position
+    difference with Euler, 2.5e-4 m with an RK4 step on the held measurement (the ESO's
+    high gains integrate the held innovation too far); both O(h).
+
     Parameters
     ----------
     loop : ClosedLoop
@@ -956,6 +977,7 @@ def controller_block(loop: Any, name: str = "ctrl", p: Any = None, x0: Any = Non
         parameters=loop.parameters.names,
         x0=x_full[n_plant : loop.n_core],
         p0=loop.p0 if p is None else p,
+        discretization="euler",
     )
 
 

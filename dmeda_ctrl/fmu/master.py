@@ -11,8 +11,9 @@ Coupling
     Sampled-data loop: at each communication point t_k the master reads the plant
     outputs, evaluates the controller, holds the torques over [t_k, t_k + h] and advances
     the plant — by ``doStep`` (CS) or by the master's ME solver (RK4 sub-steps or CVODE,
-    events handled). The controller states (ESO) advance by one RK4 step with the
-    measurement held. Difference to the continuous closed loop: O(h).
+    events handled). The controller states (ESO) advance by forward Euler with the same h
+    (the sampled-data controller; see :func:`~.blocks.controller_block`). Difference to the
+    continuous closed loop: O(h).
 ``"stage"`` (Model Exchange only)
     Monolithic RK4 over (FMU states, controller states) with the controller evaluated at
     every RK4 stage: agrees with the native RK4 closed loop to round-off.
@@ -162,6 +163,7 @@ def cosimulate(
     config: Any = None,
     solver: str = "rk4",
     order: str = "jacobi",
+    tolerance: float = 1e-6,
 ) -> SimulationResult:
     """Co-simulate the DME-DA controller (a native block) with a plant FMU.
 
@@ -197,6 +199,8 @@ def cosimulate(
         Master-side solver of an ME plant (``coupling="zoh"``).
     order : {"jacobi", "gauss-seidel"}
         Advancing order of plant and controller.
+    tolerance : float
+        Relative tolerance of CVODE (``solver="cvode"``).
 
     Returns
     -------
@@ -234,9 +238,8 @@ def cosimulate(
                 f"(this one is used as {plant.interface})"
             )
         param_names = _check(plant.handle, names, need_w, mapping or {})
-        system, skipped = _plant_system(
-            plant, loop, names, x0, p, need_w, param_names, coupling, solver, order
-        )
+        options = SystemOptions(order=order, coupling=coupling, solver=solver, tolerance=tolerance)
+        system, skipped = _plant_system(plant, loop, names, x0, p, need_w, param_names, options)
         res = system.run(duration, step, start_time=float(loop.t0))
     finally:
         plant.close()
@@ -256,9 +259,7 @@ def _plant_system(
     p: np.ndarray,
     need_w: bool,
     param_names: list[str],
-    coupling: str,
-    solver: str,
-    order: str,
+    options: SystemOptions,
 ) -> tuple[System, list[str]]:
     ctrl = controller_block(loop, "ctrl", p=p, x0=x0)
     blocks: list[Any] = [plant, ctrl]
@@ -275,7 +276,6 @@ def _plant_system(
             start[f"plant.{names[n]}"] = float(value)
         else:
             skipped.append(names[n])
-    options = SystemOptions(order=order, coupling=coupling, solver=solver)
     return System(blocks, conns, parameters=params, start=start, options=options), skipped
 
 
