@@ -38,6 +38,13 @@ def _pairs(items, what: str) -> dict[str, str]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``export``, ``validate``, ``simulate`` and ``cosim`` actions to *parser*.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The ``dmeda fmu`` parser.
+    """
     common = _common_options()
     sub = parser.add_subparsers(dest="fmu_command", metavar="ACTION", parser_class=ArgumentParser)
     sub.required = True
@@ -335,6 +342,18 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the selected ``dmeda fmu`` action.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments.
+
+    Returns
+    -------
+    int
+        Exit status.
+    """
     from . import config_from_args
 
     if args.fmu_command == "export":

@@ -48,19 +48,84 @@ class ContinuousPart(Protocol):
     n_states: int
     n_indicators: int
 
-    def states(self) -> np.ndarray: ...  # current states (a copy)
+    def states(self) -> np.ndarray:
+        """Current states (a copy).
 
-    def rate(self, t: float, x: np.ndarray) -> np.ndarray: ...  # ẋ (a fresh array)
+        Returns
+        -------
+        ndarray
+        """
+        ...
 
-    def indicators(self, t: float, x: np.ndarray) -> np.ndarray: ...  # z (a fresh array)
+    def rate(self, t: float, x: np.ndarray) -> np.ndarray:
+        """ẋ at (t, x) (a fresh array).
 
-    def commit(self, t: float, x: np.ndarray) -> None: ...  # accept (t, x) as the current point
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : ndarray
+            States.
 
-    def completed_step(self) -> bool: ...  # step event requested
+        Returns
+        -------
+        ndarray
+        """
+        ...
 
-    def handle_event(self) -> EventInfo: ...  # event mode, iteration, back to CT mode
+    def indicators(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Event indicators at (t, x) (a fresh array).
 
-    def nominals(self) -> np.ndarray: ...
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : ndarray
+            States.
+
+        Returns
+        -------
+        ndarray
+        """
+        ...
+
+    def commit(self, t: float, x: np.ndarray) -> None:
+        """Accept (t, x) as the current point.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : ndarray
+            States.
+        """
+
+    def completed_step(self) -> bool:
+        """Whether a step event is requested after an accepted step.
+
+        Returns
+        -------
+        bool
+        """
+        ...
+
+    def handle_event(self) -> EventInfo:
+        """Event Mode, event iteration, back to Continuous-Time Mode.
+
+        Returns
+        -------
+        EventInfo
+        """
+        ...
+
+    def nominals(self) -> np.ndarray:
+        """Nominal state values.
+
+        Returns
+        -------
+        ndarray
+        """
+        ...
 
 
 def crossed(z0: np.ndarray, z1: np.ndarray) -> bool:
