@@ -186,6 +186,8 @@ def _shape(v: Any, by_vr: dict[int, Any]) -> tuple[int, ...]:
             shape.append(int(d.start))
         else:
             ref = d.variable if d.variable is not None else by_vr.get(d.valueReference)
+            if ref is None or ref.start is None:
+                raise FMUInputError(f"{v.name}: array dimension without a size")
             shape.append(int(ref.start))
     return tuple(shape)
 

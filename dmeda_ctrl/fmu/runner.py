@@ -490,14 +490,14 @@ def build_result(
             for i, o in enumerate(b.output_names):
                 outputs[f"{b.name}.{o}"] = b.table[:n, i].copy()
     steps = max(k_done, 0)
-    o = plan.system.options
+    opts = plan.system.options
     meta = {
         "steps": steps,
         "step": plan.h,
         "t_start": plan.t0,
-        "order": o.order,
-        "coupling": o.coupling,
-        "solver": o.solver,
+        "order": opts.order,
+        "coupling": opts.coupling,
+        "solver": opts.solver,
         "loop_seconds": loop_seconds,
         "wall_seconds": wall_seconds,
         "steps_per_second": steps / loop_seconds if loop_seconds > 0 and steps else None,

@@ -70,8 +70,8 @@ class StagePart:
         for b, sl in zip(self.fmus, self.slices):
             b.adapter.set_time(t)
             b.adapter.set_states(x[sl])
-        for b, sl in zip(self.natives, self.slices[len(self.fmus) :]):
-            b.x[:] = x[sl]
+        for nb, sl in zip(self.natives, self.slices[len(self.fmus) :]):
+            nb.x[:] = x[sl]
 
     def evaluate(self, t: float, x: np.ndarray) -> None:
         """Set (t, x) everywhere and resolve all values at that point.

@@ -51,8 +51,8 @@ from .system import System, SystemOptions
 __all__ = ["SystemSpec", "load_system", "read_system_file", "build_system", "BLOCK_KINDS"]
 
 _TOP = ("fmus", "blocks", "connections", "parameters", "start", "simulation")
-_SIMULATION = ("step", "duration", "start_time", "order", "coupling", "solver", "me_step", "tolerance")
-_SIMULATION += ("event_tolerance", "fmu_tolerance", "timeout", "sequence")
+_SIMULATION: tuple[str, ...] = ("step", "duration", "start_time", "order", "coupling", "solver", "me_step")
+_SIMULATION += ("tolerance", "event_tolerance", "fmu_tolerance", "timeout", "sequence")
 #: Native block kinds a system file can name.
 BLOCK_KINDS = ("dmeda-controller",)
 
