@@ -187,6 +187,7 @@ def _container(plant: Path, target: Path) -> Path:
 
 def test_cs_fmu_runs_inside_fmpy_container_fmu():
     """FMPy's container FMU takes Co-Simulation FMUs only: our FMI 2.0 CS plant works in it."""
+    pytest.importorskip("fmpy.container_fmu", reason="FMPy's container FMU needs a newer FMPy than 0.3.20")
     from fmpy import simulate_fmu
 
     path = cache.ROOT / "container.fmu"

@@ -29,11 +29,15 @@ def _fmpy(path, stop, h, iface="ME", **kw):
     )
 
 
-def _on_grid(ref, h):
-    """FMPy rows on the output grid (the last row at a time, without the extra event rows)."""
+def _on_grid(ref, h, stop=None):
+    """FMPy rows on the output grid (the last row at a time, without the extra event rows).
+
+    Old FMPy versions (0.3.20) add a row past the stop time: dropped with *stop*."""
     t = ref["time"]
     last = np.r_[np.diff(t) > 0, True]
     on = np.isclose(t / h, np.round(t / h), atol=1e-9, rtol=0)
+    if stop is not None:
+        on &= t <= stop + 1e-9
     return ref[last & on]
 
 
@@ -55,7 +59,7 @@ def test_bouncing_ball_state_events(version, solver):
     path = cache.reference_fmu("BouncingBall", version)
     res = _run(path, 3.0, 0.01, solver=solver, tolerance=1e-10)
     ref = _fmpy(path, 3.0, 0.01, relative_tolerance=1e-10)
-    grid = _on_grid(ref, 0.01)
+    grid = _on_grid(ref, 0.01, 3.0)
     assert res.time.size == grid.size
     h = res.outputs["m.h"]
     assert h.min() >= -1e-9  # never through the floor (was -43 m after 3 s)

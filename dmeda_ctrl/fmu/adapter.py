@@ -4,7 +4,8 @@ One interface for the co-simulation master whatever the FMU is. Instantiation go
 FMPy's public classes (``FMU2Model``, ``FMU2Slave``, ``FMU3Model``, ``FMU3Slave``: callbacks,
 resource location); every other FMI call goes through this module's own ``ctypes`` binding
 of the FMU's shared library with the C signatures of the standard, so no private FMPy
-attribute is used. Value-reference and value buffers are ctypes arrays allocated once
+attribute is used (the package's declared lower bound, FMPy 0.3.20, and 0.3.32 both pass the
+FMU test-suite). Value-reference and value buffers are ctypes arrays allocated once
 (:class:`ValueBuffer`), so a communication step costs a handful of foreign calls.
 
 Statuses are named (``Discard``, ``Error``, ...), never shown as numbers. A terminate request
@@ -185,7 +186,7 @@ def _shape(v: Any, by_vr: dict[int, Any]) -> tuple[int, ...]:
         if d.start is not None:
             shape.append(int(d.start))
         else:
-            ref = d.variable if d.variable is not None else by_vr.get(d.valueReference)
+            ref = getattr(d, "variable", None) or by_vr.get(d.valueReference)  # FMPy 0.3.20: no .variable
             if ref is None or ref.start is None:
                 raise FMUInputError(f"{v.name}: array dimension without a size")
             shape.append(int(ref.start))
