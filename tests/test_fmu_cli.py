@@ -169,6 +169,7 @@ def test_simulate_arrays_to_csv_and_json(cli, tmp_path):
             "diverged at t = 0.2 s",
         ),
         ("Clocks", [], 2, "Scheduled Execution is not supported"),
+        ("Dahlquist", ["--duration", "1e9", "--step", "1e-3"], 2, "DMEDA_MAX_SAMPLES"),
     ],
 )
 def test_simulate_any_fmu_errors(cli, tmp_path, name, argv, code, message):
@@ -275,3 +276,20 @@ def test_validate_reports_crc_damage_as_bad_fmu(cli, tmp_path):
     dst.write_bytes(bytes(raw))
     proc = cli("fmu", "validate", str(dst))
     assert proc.returncode == 2 and "corrupt FMU archive (CRC mismatch in member 'binaries/" in proc.stderr
+
+
+def test_cosim_system_terminate_request_is_a_clean_stop(cli, tmp_path):
+    """Stair asks to terminate at t = 9 s: exit 0, a note on stderr, the CSV up to 9 s."""
+    (tmp_path / "stair.fmu").write_bytes(cache.reference_fmu("Stair", 2).read_bytes())
+    toml = tmp_path / "s.toml"
+    toml.write_text(
+        '[fmus]\nstair = { path = "stair.fmu", interface = "CS" }\n[simulation]\nstep = 0.5\nduration = 20\n'
+    )
+    csv = tmp_path / "s.csv"
+    proc = cli("fmu", "cosim", "--system", str(toml), "--csv", str(csv), "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert "stopped early: stair requested termination at t = 9 s" in proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["complete"] is False and out["stopped"]["kind"] == "terminate" and out["t_end"] == 9.0
+    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    assert data[-1, 0] == 9.0 and data[-1, 1] == 10 and data[10, 1] == 6  # counter 6 at 5 s

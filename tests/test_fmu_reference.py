@@ -197,5 +197,7 @@ def test_roberts_stiff_with_cvode_and_a_wall_time_limit():
     ref = _on_grid(_fmpy(path, 10.0, 0.5, relative_tolerance=1e-9, start_time=0.0), 0.5)
     for name in ("y1", "y3"):
         np.testing.assert_allclose(res.outputs[f"m.{name}"][-1], ref[name][-1], rtol=1e-6)
+    total = res.outputs["m.y1"] + res.outputs["m.y2"] + res.outputs["m.y3"]
+    assert np.max(np.abs(total - 1.0)) < 1e-8  # the reactions conserve mass: an independent check
     with pytest.raises(SimulationError, match="wall-time limit of 1 s"):
         _run(path, 1e5, 1e3, solver="rk4", me_step=1e-4, timeout=1.0)
