@@ -14,9 +14,9 @@ Cases (all at the same communication step, on the toolbox's plant FMU):
 - ``native``: the toolbox's compiled native RK4 closed loop (:mod:`dmeda_ctrl.models.simulate`).
 
 ``overhead_ratio`` = time per step of ``system_cs`` / time per step of ``hand_loop`` (the
-target is ≤ 1.3). The master's times are its stepping loop (``loop_seconds``), the hand
-loop's likewise; each case is the best of *repeats* runs. Timings on a shared machine are
-noisy; compare ratios from one run.
+target is ≤ 1.3). Times are CPU seconds of the stepping loop (``time.process_time``: on a
+shared, oversubscribed machine wall time mostly measures waiting for a core); each case is
+the best of *repeats* interleaved runs. Wall-clock steps/s are reported beside.
 
 Run ``dmeda bench fmu`` or ``python -c "from dmeda_ctrl.fmu.benchmark import
 cosim_benchmark as b; print(b())"``.
@@ -92,7 +92,7 @@ def hand_loop(fmu_path: str | Path, loop: Any, duration: float, step: float) -> 
         fmu.fmi2GetReal(fmu.component, vr_out, 5, out_c)
         rec_meas, rec_x, rec_tau = np.empty((n + 1, 5)), np.empty((n + 1, x.size)), np.empty((n + 1, 2))
         c, set_real, do_step, get_real = fmu.component, fmu.fmi2SetReal, fmu.fmi2DoStep, fmu.fmi2GetReal
-        began = time.perf_counter()
+        began, cpu0 = time.perf_counter(), time.process_time()
         for k in range(n):
             t = t0 + k * step
             u[:] = meas
@@ -108,22 +108,29 @@ def hand_loop(fmu_path: str | Path, loop: Any, duration: float, step: float) -> 
             get_real(c, vr_out, 5, out_c)
             x[:] = x_next
         seconds = time.perf_counter() - began
+        cpu = time.process_time() - cpu0
         rec_meas[n] = meas
         fmu.terminate()
         fmu.freeInstance()
     return {
         "loop_seconds": seconds,
+        "loop_cpu_seconds": cpu,
         "steps": n,
         "states": rec_meas[-1].copy(),
         "position": rec_meas[:, :2].copy(),
     }
 
 
+def _seconds(res: Any) -> tuple[float, float]:
+    meta = res if isinstance(res, dict) else res.meta
+    return float(meta["loop_cpu_seconds"]), float(meta["loop_seconds"])
+
+
 def _best(fn: Any, repeats: int) -> tuple[float, Any]:
     best, out = float("inf"), None
     for _ in range(repeats):
         res = fn()
-        seconds = res["loop_seconds"] if isinstance(res, dict) else res.meta["loop_seconds"]
+        seconds = _seconds(res)[0]
         if seconds < best:
             best, out = seconds, res
     return best, out
@@ -135,7 +142,11 @@ def _alone(path: Path, duration: float, step: float) -> dict[str, Any]:
 
     with System([FMUBlock("plant", path)]) as s:
         res = s.run(duration, step)
-    return {"loop_seconds": res.meta["loop_seconds"], "steps": res.meta["steps"]}
+    return {
+        "loop_seconds": res.meta["loop_seconds"],
+        "loop_cpu_seconds": res.meta["loop_cpu_seconds"],
+        "steps": res.meta["steps"],
+    }
 
 
 def cosim_benchmark(
@@ -198,8 +209,8 @@ def cosim_benchmark(
                     best[name], results[name] = seconds, res
         for name, res in results.items():
             steps = res["steps"] if isinstance(res, dict) else res.meta["steps"]
-            cases[name] = _row(steps, best[name])
-    cases["native"] = _row(native.t.size - 1, native_s)
+            cases[name] = _row(steps, best[name], _seconds(res)[1])
+    cases["native"] = _row(native.t.size - 1, native_s, native.meta["loop_seconds"])
     master, hand = results["system_cs"], results["hand_loop"]
     return {
         "duration": duration,
@@ -216,22 +227,24 @@ def cosim_benchmark(
             np.max(np.abs(master.states[:, :2] - native.states[:, :2]))
         ),
         "native_compiled": bool(sim.compiled),
-        "note": "master/hand = stepping loop only; native = models.simulate rk4 (compiled, with outputs); "
-        "best of repeats on a shared 2-core machine",
+        "note": "CPU time of the stepping loop (master, hand); native = models.simulate rk4 "
+        "(compiled, with outputs); best of interleaved repeats on a shared 2-core machine",
     }
 
 
 def _timed_native(simulate: Any, loop: Any, duration: float, step: float, sim: Any) -> Any:
-    began = time.perf_counter()
+    began, cpu = time.perf_counter(), time.process_time()
     res = simulate(loop, duration, step, method="rk4", simulator=sim)
+    res.meta["loop_cpu_seconds"] = time.process_time() - cpu
     res.meta["loop_seconds"] = time.perf_counter() - began
     return res
 
 
-def _row(steps: int, seconds: float) -> dict[str, Any]:
+def _row(steps: int, cpu_seconds: float, wall_seconds: float) -> dict[str, Any]:
     return {
         "steps": steps,
-        "loop_seconds": seconds,
-        "steps_per_second": steps / seconds if seconds > 0 else None,
-        "us_per_step": 1e6 * seconds / steps if steps else None,
+        "cpu_seconds": cpu_seconds,
+        "steps_per_second": steps / cpu_seconds if cpu_seconds > 0 else None,
+        "us_per_step": 1e6 * cpu_seconds / steps if steps else None,
+        "wall_steps_per_second": steps / wall_seconds if wall_seconds > 0 else None,
     }

@@ -302,6 +302,7 @@ def _meta(
         "duration": m["steps"] * m["step"],
         "steps": m["steps"],
         "loop_seconds": m["loop_seconds"],
+        "loop_cpu_seconds": m.get("loop_cpu_seconds"),
         "wall_seconds": m["wall_seconds"],
         "steps_per_second": m["steps_per_second"],
         "parameters_set": list(param_names),

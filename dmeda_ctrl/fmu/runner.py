@@ -259,12 +259,14 @@ def run_system(system: System, t0: float, h: float, n_steps: int) -> SystemResul
     stopped: dict[str, Any] | None = None
     recs: list[tuple[str, np.ndarray, np.ndarray]] = []
     k_done = -1
+    cpu = time.process_time()
     try:
         _initialise(plan)
         for b in plan.blocks:
             if isinstance(b, FMUBlock) and b.integrator is not None:
                 b.integrator.set_wall_limit(wall, system.options.timeout)
         recs = plan.records()
+        cpu = time.process_time()
         if system.options.coupling == "stage":
             k_done, stopped, loop_s = _loop_stage(plan, recs, wall)
         else:
@@ -274,7 +276,9 @@ def run_system(system: System, t0: float, h: float, n_steps: int) -> SystemResul
             raise
         stopped = {"kind": stop.kind, "instance": stop.instance, "t": stop.t, "message": str(stop)}
         loop_s = time.perf_counter() - wall
-    return build_result(plan, recs, k_done, stopped, loop_s, time.perf_counter() - wall)
+    result = build_result(plan, recs, k_done, stopped, loop_s, time.perf_counter() - wall)
+    result.meta["loop_cpu_seconds"] = time.process_time() - cpu
+    return result
 
 
 def _initialise(plan: _Plan) -> None:
