@@ -178,6 +178,13 @@ def test_shape_double_driving_and_value_errors():
         s.check()
 
 
+def test_a_system_runs_twice_identically():
+    with System([FMUBlock("ball", cache.reference_fmu("BouncingBall", 2), interface="ME")]) as s:
+        a, b = s.run(1.0, 0.01), s.run(1.0, 0.01)
+    assert np.array_equal(a.outputs["ball.h"], b.outputs["ball.h"])
+    assert a.meta["blocks"]["ball"]["event_times"] == b.meta["blocks"]["ball"]["event_times"]
+
+
 def test_one_fmu_without_connections_and_signal_blocks():
     """A single FMU is a valid system; a signal block drives an input (tabulated once)."""
     sig = SignalBlock("u", ["value"], lambda t: np.sin(t).reshape(-1, 1))

@@ -502,6 +502,11 @@ class FMUAdapter:
         self.time = 0.0
 
     # ---- life cycle -------------------------------------------------------------------
+    @property
+    def instantiated(self) -> bool:
+        """Whether an FMU instance exists (between :meth:`instantiate` and :meth:`close`)."""
+        return self._fmu is not None
+
     def _log(self, message: bytes | str) -> None:
         text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
         self.messages.append(" ".join(text.split()))

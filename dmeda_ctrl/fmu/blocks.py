@@ -339,6 +339,10 @@ class FMUBlock(Block):
         options : mapping
             ``tolerance``, ``solver``, ``me_step``, ``event_tolerance``.
         """
+        if self.adapter.instantiated or self._finished:
+            self.adapter.close()  # a second run: a fresh instance of the same extracted FMU
+            self.adapter = FMUAdapter(self.handle, self.name)
+            self.integrator, self.init_info, self._finished = None, None, False
         fmu = self.adapter
         fmu.instantiate()
         values = {**self.parameters, **self.starts}
