@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.errors import DivergenceError, FMUInputError
-from dmeda_ctrl.fmu.blocks import FMUBlock, NativeBlock, SignalBlock, controller_block
+from dmeda_ctrl.fmu.blocks import FMUBlock
+from dmeda_ctrl.fmu.native import NativeBlock, SignalBlock, controller_block
 from dmeda_ctrl.fmu.system import System, SystemOptions
 
 _MEAS = ("x", "y", "theta", "v", "omega")

@@ -457,7 +457,7 @@ def fmu(ctx: BenchContext) -> ExperimentResult:
         "dmeda_ctrl.fmu.benchmark:cosim_benchmark",
         "fmu",
         duration=1.0 if ctx.quick else 5.0,
-        repeats=2 if ctx.quick else 5,
+        repeats=1 if ctx.quick else 5,
     )
     rows = [
         {

@@ -56,15 +56,11 @@ def hand_loop(fmu_path: str | Path, loop: Any, duration: float, step: float) -> 
         ``loop_seconds``, ``steps``, ``states`` (final plant state), ``position``
         (x, y history for the cross-check).
     """
-    import ctypes
-
-    from fmpy.fmi2 import FMU2Slave
 
     from dmeda_ctrl.models.evaluate import BufferedFunction
-    from dmeda_ctrl.models.plant import PLANT_DISTURBANCES, PLANT_INPUTS, PLANT_STATES
 
-    from .blocks import _as_block_function, _fused_step
     from .master import controller_function
+    from .native import _as_block_function, _fused_step
     from .reader import open_fmu
 
     n = int(math.ceil(duration / step - 1e-9))
@@ -77,19 +73,8 @@ def hand_loop(fmu_path: str | Path, loop: Any, duration: float, step: float) -> 
     ctrl.args[3][:] = loop.p0
     u, tbuf, tau, x, x_next = ctrl.args[1], ctrl.args[2], ctrl.res[0], ctrl.args[0], ctrl.res[1]
     with open_fmu(fmu_path, interface="CS") as h:
-        md = h.model_description
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(h.directory), modelIdentifier=h.model_identifier)
-        fmu.instantiate()
-        fmu.setupExperiment(startTime=t0)
-        vr_out = (ctypes.c_uint32 * 5)(*[h.vr(s) for s in PLANT_STATES.names])
-        vr_in = (ctypes.c_uint32 * 7)(*[h.vr(s) for s in PLANT_INPUTS.names + PLANT_DISTURBANCES.names])
-        out_c, in_c = (ctypes.c_double * 5)(), (ctypes.c_double * 7)()
+        fmu, vr_in, vr_out, in_c, out_c = _hand_fmu(h, t0, x0[:5])
         meas, inp = np.ctypeslib.as_array(out_c), np.ctypeslib.as_array(in_c)
-        start = (ctypes.c_double * 5)(*x0[:5])
-        fmu.fmi2SetReal(fmu.component, vr_out, 5, start)
-        fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
-        fmu.fmi2GetReal(fmu.component, vr_out, 5, out_c)
         rec_meas, rec_x, rec_tau = np.empty((n + 1, 5)), np.empty((n + 1, x.size)), np.empty((n + 1, 2))
         c, set_real, do_step, get_real = fmu.component, fmu.fmi2SetReal, fmu.fmi2DoStep, fmu.fmi2GetReal
         began, cpu0 = time.perf_counter(), time.process_time()
@@ -119,6 +104,28 @@ def hand_loop(fmu_path: str | Path, loop: Any, duration: float, step: float) -> 
         "states": rec_meas[-1].copy(),
         "position": rec_meas[:, :2].copy(),
     }
+
+
+def _hand_fmu(h: Any, t0: float, x0: np.ndarray) -> tuple[Any, Any, Any, Any, Any]:
+    """Instantiate and initialise the CS plant with FMPy's FMU2Slave; value references once."""
+    import ctypes
+
+    from fmpy.fmi2 import FMU2Slave
+
+    from dmeda_ctrl.models.plant import PLANT_DISTURBANCES, PLANT_INPUTS, PLANT_STATES
+
+    md = h.model_description
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(h.directory), modelIdentifier=h.model_identifier)
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=t0)
+    vr_out = (ctypes.c_uint32 * 5)(*[h.vr(s) for s in PLANT_STATES.names])
+    vr_in = (ctypes.c_uint32 * 7)(*[h.vr(s) for s in PLANT_INPUTS.names + PLANT_DISTURBANCES.names])
+    out_c, in_c = (ctypes.c_double * 5)(), (ctypes.c_double * 7)()
+    fmu.fmi2SetReal(fmu.component, vr_out, 5, (ctypes.c_double * 5)(*x0))
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.fmi2GetReal(fmu.component, vr_out, 5, out_c)
+    return fmu, vr_in, vr_out, in_c, out_c
 
 
 def _seconds(res: Any) -> tuple[float, float]:
@@ -189,7 +196,6 @@ def cosim_benchmark(
     )
     sim = fixed_step_simulator(loop, step)
     native_s, native = _best(lambda: _timed_native(simulate, loop, duration, step, sim), repeats)
-    cases: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="dmeda_cosim_bench_") as tmp:
         me = export_plant_fmu(Path(tmp) / "plant_me.fmu", fmi=3).path
         cs = export_plant_fmu(Path(tmp) / "plant_cs.fmu", fmi=2, fixed_step=step).path
@@ -200,16 +206,7 @@ def cosim_benchmark(
             "system_me": lambda: cosimulate(me, loop, duration, step),
             "hand_loop": lambda: hand_loop(cs, loop, duration, step),
         }
-        results: dict[str, Any] = {}
-        best: dict[str, float] = {}
-        for _ in range(int(repeats)):  # interleaved: load changes hit every case alike
-            for name, fn in runs.items():
-                seconds, res = _best(fn, 1)
-                if seconds < best.get(name, float("inf")):
-                    best[name], results[name] = seconds, res
-        for name, res in results.items():
-            steps = res["steps"] if isinstance(res, dict) else res.meta["steps"]
-            cases[name] = _row(steps, best[name], _seconds(res)[1])
+        cases, results = _interleaved(runs, int(repeats))
     cases["native"] = _row(native.t.size - 1, native_s, native.meta["loop_seconds"])
     master, hand = results["system_cs"], results["hand_loop"]
     return {
@@ -230,6 +227,22 @@ def cosim_benchmark(
         "note": "CPU time of the stepping loop (master, hand); native = models.simulate rk4 "
         "(compiled, with outputs); best of interleaved repeats on a shared 2-core machine",
     }
+
+
+def _interleaved(runs: dict[str, Any], repeats: int) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Best (least CPU) of *repeats* interleaved runs per case: load changes hit every case alike."""
+    results: dict[str, Any] = {}
+    best: dict[str, float] = {}
+    for _ in range(repeats):
+        for name, fn in runs.items():
+            seconds, res = _best(fn, 1)
+            if seconds < best.get(name, float("inf")):
+                best[name], results[name] = seconds, res
+    cases = {}
+    for name, res in results.items():
+        steps = res["steps"] if isinstance(res, dict) else res.meta["steps"]
+        cases[name] = _row(steps, best[name], _seconds(res)[1])
+    return cases, results
 
 
 def _timed_native(simulate: Any, loop: Any, duration: float, step: float, sim: Any) -> Any:

@@ -36,7 +36,8 @@ from dmeda_ctrl.errors import DivergenceError, FMUInputError, ModelError
 from dmeda_ctrl.models.results import SimulationResult, assemble_result
 from dmeda_ctrl.options import require_positive
 
-from .blocks import FMUBlock, SignalBlock, controller_block
+from .blocks import FMUBlock
+from .native import SignalBlock, controller_block
 from .system import System, SystemOptions, SystemResult
 
 __all__ = [
@@ -214,21 +215,41 @@ def cosimulate(
     DivergenceError
         On non-finite values or a position error beyond :func:`position_error_bound`.
     """
-    from .export import build_closed_loop
-
-    duration = require_positive("duration", duration, error=FMUInputError)
-    step = require_positive("step", step, error=FMUInputError)
-    if step > duration:
-        raise FMUInputError(f"step ({step:g} s) must not exceed the duration ({duration:g} s)")
-    if coupling not in COUPLINGS:
-        raise FMUInputError(f"coupling must be one of {', '.join(COUPLINGS)}, got {coupling!r}")
-    loop = loop or build_closed_loop(reference, config)
-    controller_function(loop)  # refuses a delayed loop before anything is opened
+    duration, step, loop, x0, p = _inputs(duration, step, coupling, loop, reference, config, x0, p)
     names = resolve_mapping(mapping)
-    x0 = loop.x0() if x0 is None else np.asarray(x0, dtype=float).ravel()
-    p = loop.p0 if p is None else np.asarray(p, dtype=float).ravel()
-    if x0.size != loop.n_states or p.size != loop.p0.size:
-        raise ModelError(f"x0 needs {loop.n_states} and p {loop.p0.size} values")
+    options = SystemOptions(order=order, coupling=coupling, solver=solver, tolerance=tolerance)
+    res, plant, param_names, skipped = _run_plant(
+        fmu_path, interface, loop, names, x0, p, mapping, options, duration, step
+    )
+    meta = _meta(res, plant, loop, names, param_names, skipped, coupling)
+    return _closed_loop_result(res, loop, names, p, meta)
+
+
+def _closed_loop_result(
+    res: SystemResult, loop: Any, names: dict[str, str], p: np.ndarray, meta: dict[str, Any]
+) -> SimulationResult:
+    """The system's records as the closed loop's SimulationResult, checked for divergence."""
+    states = np.column_stack([res.outputs[f"plant.{names[n]}"] for n in _STATES] + [res.states["ctrl"]])
+    taus = np.column_stack([res.outputs["ctrl.tau_r"], res.outputs["ctrl.tau_l"]])
+    result = assemble_result(loop, res.time, states, p, meta, torques=taus)
+    check_position_error(result, loop)
+    return result
+
+
+def _run_plant(
+    fmu_path: Any,
+    interface: str,
+    loop: Any,
+    names: dict[str, str],
+    x0: np.ndarray,
+    p: np.ndarray,
+    mapping: Mapping[str, str] | None,
+    options: SystemOptions,
+    duration: float,
+    step: float,
+) -> tuple[SystemResult, FMUBlock, list[str], list[str]]:
+    """Open the plant, build and run the plant + controller (+ disturbance) system."""
+    coupling = options.coupling
     need_w = not loop.disturbance.profile.is_zero
     plant = FMUBlock("plant", fmu_path, interface=interface)
     try:
@@ -238,17 +259,32 @@ def cosimulate(
                 f"(this one is used as {plant.interface})"
             )
         param_names = _check(plant.handle, names, need_w, mapping or {})
-        options = SystemOptions(order=order, coupling=coupling, solver=solver, tolerance=tolerance)
         system, skipped = _plant_system(plant, loop, names, x0, p, need_w, param_names, options)
         res = system.run(duration, step, start_time=float(loop.t0))
     finally:
         plant.close()
-    meta = _meta(res, plant, loop, names, param_names, skipped, coupling)
-    states = np.column_stack([res.outputs[f"plant.{names[n]}"] for n in _STATES] + [res.states["ctrl"]])
-    taus = np.column_stack([res.outputs["ctrl.tau_r"], res.outputs["ctrl.tau_l"]])
-    result = assemble_result(loop, res.time, states, p, meta, torques=taus)
-    check_position_error(result, loop)
-    return result
+    return res, plant, param_names, skipped
+
+
+def _inputs(
+    duration: float, step: float, coupling: str, loop: Any, reference: Any, config: Any, x0: Any, p: Any
+) -> tuple[float, float, Any, np.ndarray, np.ndarray]:
+    """Checked duration, step, closed loop, x0 and p (before any FMU is opened)."""
+    from .export import build_closed_loop
+
+    duration = require_positive("duration", duration, error=FMUInputError)
+    step = require_positive("step", step, error=FMUInputError)
+    if step > duration:
+        raise FMUInputError(f"step ({step:g} s) must not exceed the duration ({duration:g} s)")
+    if coupling not in COUPLINGS:
+        raise FMUInputError(f"coupling must be one of {', '.join(COUPLINGS)}, got {coupling!r}")
+    loop = loop or build_closed_loop(reference, config)
+    controller_function(loop)  # refuses a delayed loop
+    x0 = loop.x0() if x0 is None else np.asarray(x0, dtype=float).ravel()
+    p = loop.p0 if p is None else np.asarray(p, dtype=float).ravel()
+    if x0.size != loop.n_states or p.size != loop.p0.size:
+        raise ModelError(f"x0 needs {loop.n_states} and p {loop.p0.size} values")
+    return duration, step, loop, x0, p
 
 
 def _plant_system(

@@ -17,8 +17,9 @@ import numpy as np
 from dmeda_ctrl.errors import FMUInputError
 
 from .adapter import FMUStop
-from .blocks import Block, FMUBlock, NativeBlock, SignalBlock, _noop2
+from .blocks import Block, FMUBlock, _noop2
 from .events import MEIntegrator
+from .native import NativeBlock, SignalBlock
 from .stage import StagePart
 
 if TYPE_CHECKING:

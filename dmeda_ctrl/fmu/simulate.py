@@ -203,16 +203,7 @@ def simulate_with_fmpy(
     DivergenceError
         When the result holds NaN/inf.
     """
-    for name, value in (
-        ("duration", duration),
-        ("step", step),
-        ("tolerance", tolerance),
-        ("timeout", timeout),
-    ):
-        if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise FMUInputError(f"{name} must be a positive finite number, got {value!r}")
-    if solver is not None and solver not in ("CVode", "Euler"):
-        raise FMUInputError(f"solver must be CVode or Euler, got {solver!r}")
+    _check_arguments(duration, step, tolerance, timeout, solver)
     iface = str(interface).upper() if str(interface).lower() != "auto" else "auto"
     with open_fmu(path, interface=iface) as handle:
         name = handle.path.name
@@ -223,20 +214,7 @@ def simulate_with_fmpy(
             )
         md = handle.model_description
         starts = check_start_values(describe_variables(md), dict(start_values or {}), name)
-        exp = md.defaultExperiment
-        t0 = float(exp.startTime) if exp is not None and exp.startTime is not None else 0.0
-        if duration is None:
-            stop = float(exp.stopTime) if exp is not None and exp.stopTime is not None else t0 + 1.0
-        else:
-            stop = t0 + float(duration)
-        if step is None and handle.interface == "CS" and exp is not None and exp.stepSize is not None:
-            step = float(exp.stepSize)
-        if step is not None:
-            check_limit(
-                "samples",
-                (stop - t0) / step + 1,
-                f"{name}: {stop - t0:g} s at an output interval of {step:g} s",
-            )
+        t0, stop, step = _window(handle, duration, step)
         if input is not None:
             input = _complete_inputs(input, md)
         args = (handle, t0, stop, step, solver, tolerance, starts, input, output)
@@ -248,6 +226,42 @@ def simulate_with_fmpy(
             )
     check_result(res, name)
     return res
+
+
+def _check_arguments(
+    duration: float | None,
+    step: float | None,
+    tolerance: float | None,
+    timeout: float | None,
+    solver: str | None,
+) -> None:
+    """Positive finite numbers and a known solver, before the FMU is opened."""
+    for name, value in (
+        ("duration", duration),
+        ("step", step),
+        ("tolerance", tolerance),
+        ("timeout", timeout),
+    ):
+        if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise FMUInputError(f"{name} must be a positive finite number, got {value!r}")
+    if solver is not None and solver not in ("CVode", "Euler"):
+        raise FMUInputError(f"solver must be CVode or Euler, got {solver!r}")
+
+
+def _window(handle: Any, duration: float | None, step: float | None) -> tuple[float, float, float | None]:
+    """Start, stop and output step from the arguments and the DefaultExperiment (samples limited)."""
+    exp = handle.model_description.defaultExperiment
+    t0 = float(exp.startTime) if exp is not None and exp.startTime is not None else 0.0
+    if duration is None:
+        stop = float(exp.stopTime) if exp is not None and exp.stopTime is not None else t0 + 1.0
+    else:
+        stop = t0 + float(duration)
+    if step is None and handle.interface == "CS" and exp is not None and exp.stepSize is not None:
+        step = float(exp.stepSize)
+    if step is not None:
+        what = f"{handle.path.name}: {stop - t0:g} s at an output interval of {step:g} s"
+        check_limit("samples", (stop - t0) / step + 1, what)
+    return t0, stop, step
 
 
 def _with_wall_limit(fn: Any, timeout: float, what: str) -> Any:

@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .adapter import EventInfo, FMUStop
-from .blocks import FMUBlock, NativeBlock, SignalBlock
+from .blocks import FMUBlock
+from .native import NativeBlock, SignalBlock
 
 if TYPE_CHECKING:
     from .runner import _Plan

@@ -53,8 +53,9 @@ from dmeda_ctrl.errors import DivergenceError, FMUInputError, SimulationError
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import require_choice, require_positive
 
-from .blocks import Block, FMUBlock, NativeBlock, SignalBlock
+from .blocks import Block, FMUBlock
 from .events import SOLVERS
+from .native import NativeBlock, SignalBlock
 
 __all__ = [
     "Connection",

@@ -45,7 +45,8 @@ from dmeda_ctrl.errors import ConfigError, FMUInputError
 from dmeda_ctrl.io import read_text_file
 from dmeda_ctrl.options import check_unknown
 
-from .blocks import Block, FMUBlock, controller_block
+from .blocks import Block, FMUBlock
+from .native import controller_block
 from .system import System, SystemOptions
 
 __all__ = ["SystemSpec", "load_system", "read_system_file", "build_system", "BLOCK_KINDS"]

@@ -1,0 +1,423 @@
+"""Native blocks of a co-simulation system: CasADi blocks, time signals, the toolbox's controller.
+
+- :class:`NativeBlock`: ``f(x, u, t, p) -> (y, ẋ)``; over a communication step its inputs
+  are held and its states advance by one RK4 (or forward-Euler) step, built symbolically
+  once into a fused ``step`` Function that also returns the outputs, so a communication
+  step costs one CasADi call. Direct feedthrough comes from CasADi's Jacobian sparsity.
+- :class:`SignalBlock`: outputs that are functions of time only, tabulated once over the
+  time grid before the first step.
+- :func:`controller_block`: the DME-DA controller (kinematic law, dynamic controller, ESO)
+  cut out of a closed loop.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from dmeda_ctrl.errors import FMUInputError, ModelError
+from dmeda_ctrl.models.evaluate import BufferedFunction
+from dmeda_ctrl.models.integrators import rk4_expr
+
+from .blocks import Block, Port, _noop3
+from .values import VariableInfo, check_value
+
+__all__ = ["NativeBlock", "SignalBlock", "controller_block"]
+
+
+class NativeBlock(Block):
+    """A CasADi block ``f(x, u, t, p) -> (y, ẋ)`` in a system.
+
+    Parameters
+    ----------
+    name : str
+        Instance name.
+    function : casadi.Function
+        Four inputs (states, stacked inputs, time, parameters), two outputs (stacked
+        outputs, state derivative).
+    inputs, outputs : sequence of str
+        Names of the scalar entries of ``u`` and ``y``.
+    states : sequence of str
+        Names of the entries of ``x`` (may be empty).
+    parameters : sequence of str
+        Names of the entries of ``p``.
+    x0, p0 : array-like
+        Initial states and parameter values.
+    discretization : {"rk4", "euler"}
+        How the states advance over a communication step with the inputs held: one RK4
+        step (the ODE with held inputs, accurately) or one forward-Euler step (the
+        sampled-data controller a digital implementation runs).
+    """
+
+    kind = "native"
+
+    def __init__(
+        self,
+        name: str,
+        function: ca.Function,
+        inputs: Sequence[str],
+        outputs: Sequence[str],
+        states: Sequence[str] = (),
+        parameters: Sequence[str] = (),
+        x0: Any = None,
+        p0: Any = None,
+        discretization: str = "rk4",
+    ) -> None:
+        super().__init__(name)
+        if discretization not in ("rk4", "euler"):
+            raise ModelError(f"{name}: discretization must be rk4 or euler, got {discretization!r}")
+        self.discretization = discretization
+        if function.n_in() != 4 or function.n_out() != 2:
+            raise ModelError(f"{name}: a native block needs f(x, u, t, p) -> (y, xdot), got {function}")
+        sizes = [function.nnz_in(i) for i in range(4)]
+        if sizes[0] != len(states) or sizes[1] != len(inputs) or function.nnz_out(0) != len(outputs):
+            raise ModelError(f"{name}: names do not match the Function's sizes {sizes}/{function.nnz_out(0)}")
+        if sizes[3] != len(parameters):
+            raise ModelError(f"{name}: {sizes[3]} parameters, {len(parameters)} names")
+        self.function = function
+        self.state_names, self.parameter_names = tuple(states), tuple(parameters)
+        self.input_names, self.output_names = tuple(inputs), tuple(outputs)
+        for n in inputs:
+            self.variables[n] = Port(n, causality="input")
+        for n in outputs:
+            self.variables[n] = Port(n, causality="output")
+        for n in parameters:
+            self.variables[n] = Port(n, causality="parameter", variability="tunable")
+        for n in states:
+            self.variables.setdefault(n, Port(n, causality="local"))
+        self.x0 = np.zeros(len(states)) if x0 is None else np.asarray(x0, dtype=float).ravel().copy()
+        self.p = np.zeros(len(parameters)) if p0 is None else np.asarray(p0, dtype=float).ravel().copy()
+        if self.x0.size != len(states) or self.p.size != len(parameters):
+            raise ModelError(f"{name}: x0 needs {len(states)} and p {len(parameters)} values")
+        self._deps = _casadi_dependencies(function, self.input_names, self.output_names)
+
+    def depends(self, output: str) -> set[str]:
+        """Inputs *output* depends on (from CasADi's Jacobian sparsity).
+
+        Parameters
+        ----------
+        output : str
+            Output name.
+
+        Returns
+        -------
+        set of str
+        """
+        return self._deps.get(output, set())
+
+    def set_parameter(self, name: str, value: Any) -> None:
+        """Set parameter *name*.
+
+        Parameters
+        ----------
+        name : str
+            Parameter name.
+        value : float
+            Value (finite).
+        """
+        self.p[self.parameter_names.index(name)] = check_value(
+            _float_var(name, "parameter"), value, f"parameter {self.name}.{name}"
+        )
+
+    def set_start(self, name: str, value: Any) -> None:
+        """Set the initial value of state *name*.
+
+        Parameters
+        ----------
+        name : str
+            State name.
+        value : float
+            Value (finite).
+        """
+        if name not in self.state_names:
+            raise FMUInputError(f"start value of {self.name}.{name}: not a state of the native block")
+        self.x0[self.state_names.index(name)] = check_value(
+            _float_var(name, "local"), value, f"start value of {self.name}.{name}"
+        )
+
+    def prepare(
+        self, t0: float, t_end: float, h: float, grid: np.ndarray, options: Mapping[str, Any]
+    ) -> None:
+        """Build the fused RK4 step for the communication step *h* and bind its buffers.
+
+        Parameters
+        ----------
+        t0, t_end, h : float
+            Start, stop and communication step [s].
+        grid : ndarray
+            Communication points.
+        options : mapping
+            Unused.
+        """
+        self.stage = options.get("coupling") == "stage"
+        fn = BufferedFunction(
+            self.function if self.stage else _fused_step(self.function, h, self.discretization)
+        )
+        self.stepper = fn
+        fn.args[0][:] = self.x0
+        fn.args[3][:] = self.p
+        self.x, self.u, self.y = fn.args[0], fn.args[1], fn.res[0]
+        self.xdot = fn.res[1]  # stage coupling: ẋ; zoh: the state after the RK4 step
+
+    def output_array(self, name: str) -> tuple[np.ndarray, slice]:
+        """The stepper's output array and the slice of *name*.
+
+        Parameters
+        ----------
+        name : str
+            Output name.
+
+        Returns
+        -------
+        tuple
+        """
+        i = self.output_names.index(name)
+        return self.y, slice(i, i + 1)
+
+    def input_array(self, name: str) -> tuple[np.ndarray, slice]:
+        """The stepper's input array and the slice of *name*.
+
+        Parameters
+        ----------
+        name : str
+            Input name.
+
+        Returns
+        -------
+        tuple
+        """
+        i = self.input_names.index(name)
+        return self.u, slice(i, i + 1)
+
+    def refresh(self) -> Callable[[int, float], None]:
+        """Evaluate outputs (and the RK4 step with the inputs now held).
+
+        Returns
+        -------
+        callable
+        """
+        tbuf, call = self.stepper.args[2], self.stepper
+
+        def evaluate(k: int, t: float) -> None:
+            tbuf[0] = t
+            call()
+
+        return evaluate
+
+    def advance(self) -> Callable[[int, float, float], None]:
+        """Take the RK4 step computed with the held inputs.
+
+        Returns
+        -------
+        callable
+        """
+        if self.stage:
+            raise FMUInputError(f"{self.name}: a native block in stage coupling is advanced by the system")
+        x, x_next, tbuf, call = self.x, self.stepper.res[1], self.stepper.args[2], self.stepper
+
+        def step(k: int, t: float, h: float) -> None:
+            tbuf[0] = t
+            call()
+            x[:] = x_next
+            tbuf[0] = t + h
+            call()
+
+        if not self.feedthrough:
+            return step
+
+        def step_ft(k: int, t: float, h: float) -> None:
+            x[:] = x_next  # computed by refresh at (x_k, u_k, t_k)
+
+        return step_ft
+
+    def records(self) -> list[tuple[str, np.ndarray]]:
+        """Outputs and states.
+
+        Returns
+        -------
+        list of (str, ndarray)
+        """
+        return [(f"{self.name}:y", self.y), (f"{self.name}:x", self.x)]
+
+    def summary(self) -> dict[str, Any]:
+        """Block facts.
+
+        Returns
+        -------
+        dict
+        """
+        return {"kind": self.kind, "function": self.function.name(), "states": list(self.state_names)}
+
+
+def _float_var(name: str, causality: str) -> VariableInfo:
+    return VariableInfo(name, 0, "Float64", causality, "tunable", None, (), None, None, None)
+
+
+def _fused_step(f: ca.Function, h: float, discretization: str = "rk4") -> ca.Function:
+    """``step(x, u, t, p) -> (y(x, u, t), x_next)``: outputs and one RK4 (or Euler) step with u held."""
+    x, u = ca.SX.sym("x", f.nnz_in(0)), ca.SX.sym("u", f.nnz_in(1))
+    t, p = ca.SX.sym("t"), ca.SX.sym("p", f.nnz_in(3))
+    y, _ = f(x, u, t, p)
+
+    def rate(xx: Any, tt: Any) -> Any:
+        return f(xx, u, tt, p)[1]
+
+    if not f.nnz_in(0):
+        x_next = x
+    elif discretization == "euler":
+        x_next = x + h * rate(x, t)
+    else:
+        x_next = rk4_expr(rate, x, t, h)
+    return ca.Function(
+        f"{f.name()}_step", [x, u, t, p], [y, x_next], ["x", "u", "t", "p"], ["y", "x_next"], {"cse": True}
+    )
+
+
+def _casadi_dependencies(
+    f: ca.Function, inputs: Sequence[str], outputs: Sequence[str]
+) -> dict[str, set[str]]:
+    x, u = ca.SX.sym("x", f.nnz_in(0)), ca.SX.sym("u", f.nnz_in(1))
+    t, p = ca.SX.sym("t"), ca.SX.sym("p", f.nnz_in(3))
+    y, _ = f(x, u, t, p)
+    sp = ca.jacobian(y, u).sparsity()
+    rows, cols = sp.get_triplet()
+    out: dict[str, set[str]] = {o: set() for o in outputs}
+    for r, c in zip(rows, cols):
+        out[outputs[r]].add(inputs[c])
+    return out
+
+
+class SignalBlock(Block):
+    """Outputs that are functions of time only, tabulated once over the time grid.
+
+    Parameters
+    ----------
+    name : str
+        Instance name.
+    outputs : sequence of str
+        Output names.
+    sample : callable
+        ``sample(times) -> array (len(times), len(outputs))``.
+    """
+
+    kind = "signal"
+
+    def __init__(self, name: str, outputs: Sequence[str], sample: Callable[[np.ndarray], np.ndarray]) -> None:
+        super().__init__(name)
+        self.output_names = tuple(outputs)
+        self.sample = sample
+        for n in outputs:
+            self.variables[n] = Port(n, causality="output")
+
+    def prepare(
+        self, t0: float, t_end: float, h: float, grid: np.ndarray, options: Mapping[str, Any]
+    ) -> None:
+        """Tabulate the outputs over the communication points.
+
+        Parameters
+        ----------
+        t0, t_end, h : float
+            Start, stop and communication step [s].
+        grid : ndarray
+            Communication points.
+        options : mapping
+            Unused.
+        """
+        table = np.asarray(self.sample(grid), dtype=float).reshape(grid.size, len(self.output_names))
+        if not np.all(np.isfinite(table)):
+            raise FMUInputError(f"{self.name}: the signal has non-finite values on the time grid")
+        self.table = np.ascontiguousarray(table)
+        self.y = self.table[0].copy()
+
+    def output_array(self, name: str) -> tuple[np.ndarray, slice]:
+        """The current row and the slice of *name*.
+
+        Parameters
+        ----------
+        name : str
+            Output name.
+
+        Returns
+        -------
+        tuple
+        """
+        i = self.output_names.index(name)
+        return self.y, slice(i, i + 1)
+
+    def advance(self) -> Callable[[int, float, float], None]:
+        """Nothing to do: consumers copy from the table row of each step.
+
+        Returns
+        -------
+        callable
+        """
+        return _noop3
+
+    def records(self) -> list[tuple[str, np.ndarray]]:
+        """The signal values.
+
+        Returns
+        -------
+        list of (str, ndarray)
+        """
+        return [(f"{self.name}:y", self.y)]
+
+
+def controller_block(loop: Any, name: str = "ctrl", p: Any = None, x0: Any = None) -> NativeBlock:
+    """The closed loop's controller (kinematic law, dynamic controller, ESO) as a native block.
+
+    Inputs are the measured plant states ``x, y, theta, v, omega``; outputs the wheel torques
+    ``tau_r, tau_l``; states the closed loop's states after the plant's (ESO, controller
+    states); parameters the closed loop's parameter vector (named by its layout).
+
+    Between communication points the controller states advance by forward Euler — the
+    sampled-data controller a digital implementation runs. Measured on the circle
+    reference at h = 1 ms against the continuous loop (CVODES): 2.0e-6 m position
+    difference with Euler, 2.5e-4 m with an RK4 step on the held measurement (the ESO's
+    high gains integrate the held innovation too far); both O(h).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        Closed loop without actuation delay.
+    name : str
+        Instance name.
+    p : array-like, optional
+        Parameter vector (default ``loop.p0``).
+    x0 : array-like, optional
+        Closed-loop initial state (default ``loop.x0()``); entries after the plant's are used.
+
+    Returns
+    -------
+    NativeBlock
+    """
+    from dmeda_ctrl.models.plant import PLANT_INPUTS, PLANT_STATES
+
+    from .master import controller_function
+
+    fun = controller_function(loop)
+    n_plant = PLANT_STATES.size
+    x_full = loop.x0() if x0 is None else np.asarray(x0, dtype=float).ravel()
+    states = list(loop.state_names[n_plant : loop.n_core])
+    adapted = _as_block_function(fun)
+    return NativeBlock(
+        name,
+        adapted,
+        inputs=PLANT_STATES.names,
+        outputs=PLANT_INPUTS.names,
+        states=states,
+        parameters=loop.parameters.names,
+        x0=x_full[n_plant : loop.n_core],
+        p0=loop.p0 if p is None else p,
+        discretization="euler",
+    )
+
+
+def _as_block_function(fun: ca.Function) -> ca.Function:
+    """``(xc, meas, t, p) -> (tau, xc_dot)`` already has the block signature; name its ports."""
+    ins = [ca.SX.sym(n, fun.sparsity_in(i)) for i, n in enumerate(("x", "u", "t", "p"))]
+    outs = fun(*ins)
+    return ca.Function(fun.name(), ins, list(outs), ["x", "u", "t", "p"], ["y", "xdot"])
