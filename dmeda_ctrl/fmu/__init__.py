@@ -5,6 +5,10 @@ Public API (imported lazily, so ``import dmeda_ctrl.fmu`` stays cheap):
 - :func:`export_plant_fmu`, :func:`export_closed_loop_fmu` (:mod:`.export`)
 - :func:`open_fmu`, :func:`inspect_fmu` (:mod:`.reader`)
 - :func:`simulate_with_fmpy`, :func:`input_table` (:mod:`.simulate`)
+- :class:`System`, :class:`SystemOptions` (:mod:`.system`): FMUs and native blocks
+  co-simulated; :class:`FMUBlock` (:mod:`.blocks`), :class:`NativeBlock`,
+  :class:`SignalBlock`, :func:`controller_block` (:mod:`.native`); :func:`load_system`
+  (:mod:`.systemfile`: TOML system files, SSP ``.ssd``/``.ssp`` via :mod:`.ssp`)
 - :func:`cosimulate` (:mod:`.master`), :func:`cosim_benchmark` (:mod:`.benchmark`)
 """
 
@@ -20,6 +24,13 @@ _WHERE = {
     "simulate_with_fmpy": "simulate",
     "input_table": "simulate",
     "cosimulate": "master",
+    "System": "system",
+    "SystemOptions": "system",
+    "FMUBlock": "blocks",
+    "NativeBlock": "native",
+    "SignalBlock": "native",
+    "controller_block": "native",
+    "load_system": "systemfile",
     "cosim_benchmark": "benchmark",
 }
 
