@@ -9,7 +9,7 @@ disturbance  time-varying disturbance profiles and the CLI specs
 eso          linear and ``fal`` extended state observer (§4)
 kinematic    Kanayama kinematic controller and its exact time derivative (§5)
 velocity     pluggable velocity-controller interface and registry
-dynamic      DME-DA dynamic controller with ESO compensation
+dme_da       DME-DA dynamic (velocity) controller with ESO compensation
 closed_loop  plant + ESO + controllers assembled into named CasADi Functions
 simulate     compiled fixed-step RK4 and CVODES simulation, SimulationResult
 results      SimulationResult and its assembly (outputs, metrics, columns)
@@ -103,7 +103,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "available_velocity_controllers",
         "nominal_input_matrix",
     ),
-    "dynamic": ("DME_DA_PARAM_NAMES", "dme_da_controller", "dme_da_torque"),
+    "dme_da": ("DME_DA_PARAM_NAMES", "dme_da_controller", "dme_da_torque"),
     "closed_loop": (
         "ClosedLoopOptions",
         "ClosedLoop",

@@ -47,7 +47,7 @@ from dmeda_ctrl.options import require_finite, require_nonnegative, require_posi
 from dmeda_ctrl.reference_table import REFERENCE_LAYOUT
 
 from .disturbance import DisturbanceProfile, DisturbanceSpec, disturbance_from_spec
-from .dynamic import dme_da_controller
+from .dme_da import dme_da_controller
 from .eso import ESO_STATES, eso_rhs
 from .kinematic import kinematic_law, kinematic_rate, tracking_errors
 from .plant import PLANT_STATES, PlantModel, control_acceleration, plant_model

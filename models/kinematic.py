@@ -1,4 +1,10 @@
-"""Kanayama kinematic tracking controller (DESIGN.md §5, paper Eq. 12 with the "+" sign).
+"""Kanayama kinematic tracking controller (the paper's Eq. 12, with the "+" sign).
+
+The paper prints the heading term as ``− k_θ v_r sin e_θ``; with positive gains that sign is
+unstable (linearised about the reference, the lateral error obeys
+``ë_y + v_r k_θ ė_y + v_r² k_y e_y = 0`` only with "+"), so the law below uses "+", as
+Kanayama et al. (1990) do.  The paper's gain names are ``k_0 = k_x``, ``k_t = k_y``,
+``k_th = k_θ``.
 
 Tracking errors in the robot frame::
 
@@ -31,8 +37,10 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from dmeda_ctrl.config import KinematicGains
+from dmeda_ctrl.reference_table import REFERENCE_LAYOUT
 
 __all__ = [
     "KinematicModel",
@@ -45,7 +53,7 @@ __all__ = [
 ]
 
 
-def wrap_angle(a):
+def wrap_angle(a: ca.SX | ca.MX | ca.DM | ArrayLike) -> ca.SX | ca.MX | ca.DM | np.ndarray:
     """Wrap angles onto (−π, π].
 
     Parameters
@@ -66,7 +74,11 @@ def wrap_angle(a):
     return np.where(wrapped == -np.pi, np.pi, wrapped)
 
 
-def tracking_errors(q, ref):
+#: A gain: a number or a CasADi scalar (a closed-loop parameter symbol).
+Gain = float | ca.SX | ca.MX
+
+
+def tracking_errors(q: ca.SX | ca.MX, ref: ca.SX | ca.MX) -> ca.SX | ca.MX:
     """Robot-frame tracking errors ``(e_x, e_y, e_θ)`` as a CasADi expression (3,).
 
     Parameters
@@ -74,34 +86,73 @@ def tracking_errors(q, ref):
     q : casadi expression (3,)
         Pose ``(x, y, θ)``.
     ref : casadi expression (7,)
-        Reference vector ``(x_r, y_r, θ_r, v_r, ω_r, v̇_r, ω̇_r)``.
+        Reference vector ``(x_r, y_r, θ_r, v_r, ω_r, v̇_r, ω̇_r)`` (:data:`REFERENCE_LAYOUT`).
+
+    Returns
+    -------
+    casadi expression (3,)
+        ``(e_x, e_y, e_θ)`` with ``e_θ`` wrapped onto (−π, π].
     """
+    r = REFERENCE_LAYOUT.split(ref)
     c, s = ca.cos(q[2]), ca.sin(q[2])
-    dx, dy = ref[0] - q[0], ref[1] - q[1]
-    return ca.vertcat(c * dx + s * dy, -s * dx + c * dy, wrap_angle(ref[2] - q[2]))
+    dx, dy = r["x_r"] - q[0], r["y_r"] - q[1]
+    return ca.vertcat(c * dx + s * dy, -s * dx + c * dy, wrap_angle(r["theta_r"] - q[2]))
 
 
-def kinematic_law(q, ref, kx, ky, ktheta):
+def kinematic_law(q: ca.SX | ca.MX, ref: ca.SX | ca.MX, kx: Gain, ky: Gain, ktheta: Gain) -> ca.SX | ca.MX:
     """Kanayama command ``V_c = (v_c, ω_c)`` as a CasADi expression (2,).
 
-    The gains may be numbers or symbols (closed-loop parameters).
+    Parameters
+    ----------
+    q : casadi expression (3,)
+        Pose ``(x, y, θ)``.
+    ref : casadi expression (7,)
+        Reference vector (:data:`REFERENCE_LAYOUT`).
+    kx, ky, ktheta : float or casadi scalar
+        Gains ``k_x`` [1/s], ``k_y`` [1/m²], ``k_θ`` [1/m]; numbers or symbols
+        (closed-loop parameters).
+
+    Returns
+    -------
+    casadi expression (2,)
+        ``(v_c, ω_c)``.
     """
     e = tracking_errors(q, ref)
-    vr, wr = ref[3], ref[4]
-    dth = ref[2] - q[2]  # cos/sin of the unwrapped difference equal those of e_θ
+    r = REFERENCE_LAYOUT.split(ref)
+    vr, wr = r["v_r"], r["omega_r"]
+    dth = r["theta_r"] - q[2]  # cos/sin of the unwrapped difference equal those of e_θ
     vc = vr * ca.cos(dth) + kx * e[0]
     wc = wr + vr * (ky * e[1] + ktheta * ca.sin(dth))
     return ca.vertcat(vc, wc)
 
 
-def reference_rate(ref):
-    """``ṙef`` (7,) of a kinematically consistent reference (see module notes)."""
-    th, vr, wr = ref[2], ref[3], ref[4]
-    zero = ca.DM.zeros(1) if isinstance(ref, ca.DM) else 0.0 * ref[5]
-    return ca.vertcat(vr * ca.cos(th), vr * ca.sin(th), wr, ref[5], ref[6], zero, zero)
+def reference_rate(ref: ca.SX | ca.MX | ca.DM) -> ca.SX | ca.MX | ca.DM:
+    """``ṙef`` (7,) of a kinematically consistent reference (see the module notes).
+
+    Parameters
+    ----------
+    ref : casadi expression (7,)
+        Reference vector (:data:`REFERENCE_LAYOUT`).
+
+    Returns
+    -------
+    casadi expression (7,)
+        ``(v_r cos θ_r, v_r sin θ_r, ω_r, v̇_r, ω̇_r, 0, 0)``.
+    """
+    r = REFERENCE_LAYOUT.split(ref)
+    th, vr, wr = r["theta_r"], r["v_r"], r["omega_r"]
+    zero = ca.DM.zeros(1) if isinstance(ref, ca.DM) else 0.0 * r["dv_r"]
+    return ca.vertcat(vr * ca.cos(th), vr * ca.sin(th), wr, r["dv_r"], r["domega_r"], zero, zero)
 
 
-def kinematic_rate(q, velocity, ref, kx, ky, ktheta):
+def kinematic_rate(
+    q: ca.SX | ca.MX,
+    velocity: ca.SX | ca.MX,
+    ref: ca.SX | ca.MX,
+    kx: Gain,
+    ky: Gain,
+    ktheta: Gain,
+) -> ca.SX | ca.MX:
     """Exact time derivative ``V̇_c`` (2,) of :func:`kinematic_law` along the motion.
 
     Parameters
@@ -114,6 +165,11 @@ def kinematic_rate(q, velocity, ref, kx, ky, ktheta):
         Reference vector (purely symbolic, see *q*).
     kx, ky, ktheta : float or casadi scalar
         Gains.
+
+    Returns
+    -------
+    casadi expression (2,)
+        ``(v̇_c, ω̇_c)``.
     """
     vc = kinematic_law(q, ref, kx, ky, ktheta)
     qdot = ca.vertcat(velocity[0] * ca.cos(q[2]), velocity[0] * ca.sin(q[2]), velocity[1])
@@ -133,6 +189,7 @@ class KinematicModel:
     errors : casadi.Function
         ``tracking_errors(q[3], ref[7]) -> e[3]`` (``e_x, e_y, e_θ``).
     gains : KinematicGains
+        The gains baked into the Functions.
     """
 
     f: ca.Function
@@ -140,13 +197,36 @@ class KinematicModel:
     errors: ca.Function
     gains: KinematicGains
 
-    def command(self, q, ref) -> np.ndarray:
-        """Numeric ``V_c`` (2,)."""
+    def command(self, q: ArrayLike, ref: ArrayLike) -> np.ndarray:
+        """Numeric command ``V_c``.
+
+        Parameters
+        ----------
+        q : array_like (3,)
+            Pose ``(x, y, θ)``.
+        ref : array_like (7,)
+            Reference vector (:data:`REFERENCE_LAYOUT`).
+
+        Returns
+        -------
+        ndarray (2,)
+            ``(v_c, ω_c)``.
+        """
         return np.asarray(self.f(q, ref), dtype=float).ravel()
 
 
 def kinematic_model(gains: KinematicGains | None = None) -> KinematicModel:
-    """Build the Kanayama controller with the gains baked in (default: the paper's)."""
+    """Build the Kanayama controller with the gains baked in.
+
+    Parameters
+    ----------
+    gains : KinematicGains, optional
+        Default: the paper's ``k_x = 2.8``, ``k_y = 50``, ``k_θ = 6.5``.
+
+    Returns
+    -------
+    KinematicModel
+    """
     gains = gains or KinematicGains()
     if not isinstance(gains, KinematicGains):
         raise TypeError(f"gains must be KinematicGains, got {type(gains).__name__}")

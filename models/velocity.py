@@ -203,7 +203,7 @@ VELOCITY_CONTROLLERS: Registry[Callable[[Config], VelocityControllerModel]] = Re
 )
 VELOCITY_CONTROLLERS.register(
     "dme-da",
-    "dmeda_ctrl.models.dynamic:dme_da_controller",
+    "dmeda_ctrl.models.dme_da:dme_da_controller",
     aliases=("dmeda",),
     help="DME-DA: Kanayama + dynamic controller + ESO compensation",
 )

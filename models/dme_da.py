@@ -1,12 +1,14 @@
-"""DME-DA dynamic (velocity) controller with ESO compensation (DESIGN.md §5, Eq. 13).
+"""DME-DA dynamic (velocity) controller with ESO compensation (the paper's Eq. 13).
 
-Standard ADRC reading of the paper's Eq. 13::
+The paper's Eq. 13 read as standard active disturbance rejection control (ADRC)::
 
     e_c = V_c − V
     u   = V̇_c + K_f e_c − z2          (z2 = ESO disturbance estimate; 0 without the ESO)
     τ   = B̄⁻¹ M̄ u                     (nominal M̄, B̄ from the Config)
 
-``K_f = diag(kv, komega)`` are the controller's tunable parameters ``k``.  Stateless.
+``V_c`` is the Kanayama command of :mod:`.kinematic` and ``V̇_c`` its exact symbolic time
+derivative (not a finite difference).  ``K_f = diag(kv, komega)`` (default ``diag(100,
+100)``) are the controller's tunable parameters ``k``.  The controller is stateless.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import numpy as np
 
 from dmeda_ctrl.config import Config, default_config
 
+from .eso import ESO_STATES
 from .velocity import (
     VelocityControllerModel,
     nominal_input_matrix,
@@ -28,7 +31,15 @@ __all__ = ["DME_DA_PARAM_NAMES", "dme_da_controller", "dme_da_torque"]
 DME_DA_PARAM_NAMES = ("kv", "komega")
 
 
-def dme_da_torque(y, vc, dvc, z2, kf, mbar: np.ndarray, bbar: np.ndarray):
+def dme_da_torque(
+    y: ca.SX | ca.MX,
+    vc: ca.SX | ca.MX,
+    dvc: ca.SX | ca.MX,
+    z2: ca.SX | ca.MX,
+    kf: ca.SX | ca.MX,
+    mbar: np.ndarray,
+    bbar: np.ndarray,
+) -> ca.SX | ca.MX:
     """Torque ``τ = B̄⁻¹ M̄ (V̇_c + K_f (V_c − y) − z2)`` as a CasADi expression (2,).
 
     Parameters
@@ -39,6 +50,11 @@ def dme_da_torque(y, vc, dvc, z2, kf, mbar: np.ndarray, bbar: np.ndarray):
         Diagonal of ``K_f``.
     mbar, bbar : ndarray (2, 2)
         Nominal inertia and input matrices.
+
+    Returns
+    -------
+    casadi expression (2,)
+        Wheel torques ``(τ_r, τ_l)`` [N·m].
     """
     u = dvc + kf * (vc - y) - z2
     gain = ca.DM(np.linalg.solve(bbar, mbar))
@@ -54,12 +70,17 @@ def dme_da_controller(config: Config | None = None, compensate: bool = True) -> 
         Nominal robot parameters and ``K_f`` defaults (``config.dynamic``).
     compensate : bool
         Subtract the ESO estimate ``z2`` (True, DME-DA) or not (plain feed-forward + P).
+
+    Returns
+    -------
+    VelocityControllerModel
+        Named ``"dme-da"`` (or ``"dme-da-no-eso"`` without compensation).
     """
     config = config or default_config()
     mbar, bbar = nominal_input_matrix(config)
 
-    def build(xc, y, vc, dvc, z, k):
-        z2 = z[2:4] if compensate else ca.SX.zeros(2)
+    def build(xc: ca.SX, y: ca.SX, vc: ca.SX, dvc: ca.SX, z: ca.SX, k: ca.SX) -> tuple[ca.SX, None]:
+        z2 = ESO_STATES.part(z, "z2") if compensate else ca.SX.zeros(2)
         return dme_da_torque(y, vc, dvc, z2, k, mbar, bbar), None
 
     return velocity_controller_model(
