@@ -25,6 +25,12 @@ def lazy_exports(
         The package's ``__name__``.
     owners : mapping
         Public name -> submodule (relative to *package*) that defines it.
+
+    Returns
+    -------
+    tuple
+        ``(__all__, __getattr__, __dir__)`` to assign at module level; ``__getattr__``
+        imports the owning submodule on first access and caches the value on the package.
     """
     owners = dict(owners)
 

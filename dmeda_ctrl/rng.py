@@ -14,7 +14,22 @@ __all__ = ["make_rng"]
 
 
 def make_rng(seed: int | np.random.Generator | None) -> np.random.Generator:
-    """A Generator passes through; a non-negative int (or None) seeds a new one."""
+    """The run's generator: a Generator passes through; a non-negative int (or None) seeds a new one.
+
+    Parameters
+    ----------
+    seed : int, numpy.random.Generator or None
+        A seed (``None``: fresh OS entropy, not reproducible) or an existing generator.
+
+    Returns
+    -------
+    numpy.random.Generator
+
+    Raises
+    ------
+    ConfigError
+        *seed* is negative, a bool or not an integer.
+    """
     if isinstance(seed, np.random.Generator):
         return seed
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):

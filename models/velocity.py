@@ -1,7 +1,7 @@
 """Pluggable velocity (inner-loop) controllers and their registry.
 
 A velocity controller turns the kinematic command into wheel torques.  Every
-implementation (DME-DA in :mod:`.dynamic`, the paper's baselines in ``models/baselines.py``)
+implementation (DME-DA in :mod:`.dme_da`, the paper's baselines in ``models/baselines.py``)
 is one frozen :class:`VelocityControllerModel` holding a CasADi Function with this fixed
 signature::
 
@@ -158,6 +158,11 @@ def velocity_controller_model(
         (``xc_dot`` may be ``None`` when there are no states).
     state_names, x0, param_names, p0, uses_eso, meta
         See :class:`VelocityControllerModel`; *x0* defaults to zeros.
+
+    Returns
+    -------
+    VelocityControllerModel
+        Validated against the fixed signature of the module docstring.
     """
     n, m = len(state_names), len(param_names)
     xc = ca.SX.sym("xc", n)
@@ -189,7 +194,18 @@ def velocity_controller_model(
 
 
 def nominal_input_matrix(config: Config) -> tuple[np.ndarray, np.ndarray]:
-    """Nominal ``M̄ = diag(m, I)`` and ``B̄ = (1/r)[[1, 1], [R, −R]]`` from *config*."""
+    """Nominal ``M̄ = diag(m, I)`` and ``B̄ = (1/r)[[1, 1], [R, −R]]`` from *config*.
+
+    Parameters
+    ----------
+    config : Config
+        Robot parameters (mass ``m``, yaw inertia ``I``, wheel radius ``r``, half track ``R``).
+
+    Returns
+    -------
+    mbar, bbar : ndarray (2, 2)
+        The reduced inertia and input matrices of ``M̄ V̇ = B̄ τ − (friction, disturbance)``.
+    """
     rp = config.robot
     mbar = np.diag([rp.mass, rp.inertia])
     bbar = np.array([[1.0, 1.0], [rp.half_track, -rp.half_track]]) / rp.wheel_radius

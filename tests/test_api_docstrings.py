@@ -19,7 +19,6 @@ from numpydoc.docscrape import FunctionDoc
 #: Modules whose public API is not yet fully documented (remove a module once it passes).
 PENDING: frozenset[str] = frozenset(
     {
-        "dmeda_ctrl._lazy",
         "dmeda_ctrl.analysis.error_models",
         "dmeda_ctrl.analysis.frequency",
         "dmeda_ctrl.analysis.linearise",
@@ -45,12 +44,9 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.commands.fmu",
         "dmeda_ctrl.commands.optimize",
         "dmeda_ctrl.config",
-        "dmeda_ctrl.demo.analysis",
-        "dmeda_ctrl.demo.context",
         "dmeda_ctrl.demo.fmu",
         "dmeda_ctrl.demo.pipeline",
         "dmeda_ctrl.demo.plan",
-        "dmeda_ctrl.demo.track",
         "dmeda_ctrl.errors",
         "dmeda_ctrl.fmu.adapter",
         "dmeda_ctrl.fmu.benchmark",
@@ -76,7 +72,6 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.models.reference",
         "dmeda_ctrl.models.results",
         "dmeda_ctrl.models.simulate",
-        "dmeda_ctrl.models.velocity",
         "dmeda_ctrl.optim.acor",
         "dmeda_ctrl.optim.base",
         "dmeda_ctrl.optim.ga",
@@ -95,7 +90,6 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.planners.postprocess",
         "dmeda_ctrl.planners.replanning",
         "dmeda_ctrl.planners.trajectory",
-        "dmeda_ctrl.rng",
     }
 )
 

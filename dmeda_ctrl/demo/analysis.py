@@ -13,7 +13,19 @@ __all__ = ["analysis_stage"]
 
 
 def analysis_stage(ctx: DemoContext) -> dict[str, Any]:
-    """Demo stage: write the analysis report of ``ctx.config`` into ``ctx.out/report/``."""
+    """Demo stage: write the analysis report of ``ctx.config`` into ``ctx.out/report/``.
+
+    Parameters
+    ----------
+    ctx : DemoContext
+        The run's context (``out``, ``config``, ``quick``).
+
+    Returns
+    -------
+    dict
+        ``files`` (relative to ``ctx.out``), ``stable``, ``verdict``, the phase and delay
+        margins of the velocity loops, the recommended ESO bandwidth and ``seconds``.
+    """
     res = write_report(Path(ctx.out) / "report", config=ctx.config, eso="config", quick=bool(ctx.quick))
     s = res.summary
     rel = [str(Path("report") / f.name) for f in res.files]

@@ -25,6 +25,8 @@ class DemoContext:
         Configuration of the run.
     seed : int
         Seed of the run; ``rng`` is the one generator made from it.
+    rng : numpy.random.Generator
+        The run's one random generator (made from *seed* by :func:`dmeda_ctrl.rng.make_rng`).
     quick : bool
         Use small budgets (tests, CI).
     results : dict
@@ -41,12 +43,28 @@ class DemoContext:
 
 @dataclass(frozen=True)
 class DemoResult:
-    """Outcome of :func:`run_demo`: where the files are and each stage's summary."""
+    """Outcome of :func:`~dmeda_ctrl.demo.run_demo`: where the files are, each stage's summary.
+
+    Attributes
+    ----------
+    out : Path
+        The output folder.
+    stages : dict
+        Summary of each stage, by stage name.
+    seconds : float
+        Wall-clock time of the whole demo.
+    """
 
     out: Path
     stages: dict[str, dict[str, Any]]
     seconds: float
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form (for JSON)."""
+        """Plain-dict form (for JSON).
+
+        Returns
+        -------
+        dict
+            ``out`` (str), ``seconds`` and ``stages``.
+        """
         return {"out": str(self.out), "seconds": self.seconds, "stages": self.stages}

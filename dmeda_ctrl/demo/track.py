@@ -21,11 +21,16 @@ _CIRCLE_SECONDS = (10.0, 40.0)  # quick, full
 
 
 def track_stage(ctx: DemoContext) -> dict[str, Any]:
-    """Track ``ctx.results["plan"]["reference"]`` (a reference JSON file relative to
-    ``ctx.out``) if the planning stage wrote one, else the default circle.
+    """Track the planned trajectory if the planning stage wrote one, else the default circle.
 
     Writes ``tracking.png``, ``tracking.csv`` (every 10th sample) and ``tracking.json``
     (metrics and run metadata) into ``ctx.out``.
+
+    Parameters
+    ----------
+    ctx : DemoContext
+        The run's context; ``ctx.results["plan"]["reference"]`` (a reference JSON file
+        relative to ``ctx.out``) is tracked when present.
 
     Returns
     -------
