@@ -59,7 +59,6 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.fmu.simulate",
         "dmeda_ctrl.fmu.spec",
         "dmeda_ctrl.io",
-        "dmeda_ctrl.models.baselines",
         "dmeda_ctrl.models.benchmark",
         "dmeda_ctrl.models.closed_loop",
         "dmeda_ctrl.models.compiled",
