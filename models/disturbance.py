@@ -1,6 +1,6 @@
 """Time-varying disturbance profiles: the plant's exogenous input ``w(t)``.
 
-``w`` has the 5 entries of :data:`~dmeda_ctrl.models.plant.DISTURBANCE_INPUT_NAMES`:
+``w`` has the 5 entries of :data:`~dmeda_ctrl.models.plant.PLANT_DISTURBANCES`:
 ``(force_x, force_y, force_theta, accel_v, accel_omega)``, i.e. a generalised force
 [N, N, N·m] added to the constant paper disturbance ε_d (which lives in the plant
 parameter vector ``p``) and an acceleration [m/s², rad/s²] added to each velocity
@@ -25,10 +25,13 @@ from functools import cached_property
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
-from dmeda_ctrl.config import RobotParameters
+from dmeda_ctrl.config import ROBOT_PARAMETER_LAYOUT, RobotParameters
 from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.models.plant import DISTURBANCE_INPUT_NAMES
+from dmeda_ctrl.options import require_finite, require_positive
+
+from .plant import PLANT_DISTURBANCES
 
 __all__ = [
     "DEFAULT_EDGE_HORIZON",
@@ -50,17 +53,30 @@ DEFAULT_EDGE_HORIZON = 3600.0
 DISTURBANCE_SPECS = ("none", "constant", "square")
 """Accepted CLI strings of :func:`disturbance_from_spec`."""
 _KINDS = ("step", "square", "sine", "constant")
+#: Names of the 5 entries of ``w``.
+_CHANNELS = PLANT_DISTURBANCES.names
+#: The paper's constant disturbance ε_d: the plant parameters a ``constant=False`` spec zeroes.
+_CONSTANT_DISTURBANCE = ("disturbance_x", "disturbance_y", "disturbance_theta")
 
 
 def channel_index(channel: str | int) -> int:
     """Index of a channel of ``w`` given by name (or by index 0..4).
+
+    Parameters
+    ----------
+    channel : str or int
+        A name of :data:`~dmeda_ctrl.models.plant.PLANT_DISTURBANCES` or an index.
+
+    Returns
+    -------
+    int
 
     Raises
     ------
     ConfigError
         Unknown channel name (with a "did you mean" suggestion) or index out of range.
     """
-    names = DISTURBANCE_INPUT_NAMES
+    names = _CHANNELS
     if isinstance(channel, (int, np.integer)) and not isinstance(channel, bool):
         if 0 <= int(channel) < len(names):
             return int(channel)
@@ -70,18 +86,6 @@ def channel_index(channel: str | int) -> int:
     close = difflib.get_close_matches(str(channel), names, n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""
     raise ConfigError(f"unknown disturbance channel {channel!r}{hint} valid: {', '.join(names)}")
-
-
-def _number(name: str, value, positive: bool = False) -> float:
-    try:
-        val = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(val):
-        raise ConfigError(f"{name} must be finite, got {value!r}")
-    if positive and val <= 0:
-        raise ConfigError(f"{name} must be > 0, got {val}")
-    return val
 
 
 @dataclass(frozen=True)
@@ -117,11 +121,23 @@ class DisturbancePart:
         if self.kind not in _KINDS:
             raise ConfigError(f"unknown disturbance part kind {self.kind!r}; valid: {', '.join(_KINDS)}")
         object.__setattr__(self, "channel", channel_index(self.channel))
-        if self.kind == "square" and not self.period > 0:
-            raise ConfigError(f"square-wave period must be > 0, got {self.period}")
+        for name in ("amplitude", "time", "period", "frequency_hz", "phase"):
+            object.__setattr__(self, name, require_finite(name, getattr(self, name)))
+        if self.kind == "square":
+            require_positive("square-wave period", self.period)
 
-    def expr(self, t):
-        """Scalar CasADi expression of this term at symbolic *t*."""
+    def expr(self, t: ca.SX | ca.MX | float) -> ca.SX | ca.MX:
+        """Scalar CasADi expression of this term.
+
+        Parameters
+        ----------
+        t : casadi scalar or float
+            Time [s] (symbolic or numeric).
+
+        Returns
+        -------
+        casadi scalar
+        """
         a = self.amplitude
         if self.kind == "constant":
             return a + 0 * t
@@ -135,7 +151,18 @@ class DisturbancePart:
         return ca.if_else(tau >= 0, wave, 0.0)
 
     def edges_until(self, t_end: float) -> tuple[float, ...]:
-        """Times ≤ *t_end* at which this term jumps."""
+        """Times ≤ *t_end* at which this term jumps.
+
+        Parameters
+        ----------
+        t_end : float
+            Last time of interest [s].
+
+        Returns
+        -------
+        tuple of float
+            Sorted jump times.
+        """
         if self.kind == "step":
             return (self.time,) if self.time <= t_end and self.amplitude != 0 else ()
         if self.kind != "square" or self.amplitude == 0 or t_end < self.time:
@@ -159,9 +186,20 @@ class DisturbanceProfile:
     parts: tuple[DisturbancePart, ...] = ()
     name: str = "zero"
 
-    def expr(self, t):
-        """``w(t)`` as a CasADi expression (5,) of a symbolic (or numeric) *t*."""
-        terms = [ca.SX(0.0) if not isinstance(t, ca.MX) else ca.MX(0.0) for _ in DISTURBANCE_INPUT_NAMES]
+    def expr(self, t: ca.SX | ca.MX | float) -> ca.SX | ca.MX:
+        """``w(t)`` as a CasADi expression (5,).
+
+        Parameters
+        ----------
+        t : casadi scalar or float
+            Time [s] (symbolic or numeric).
+
+        Returns
+        -------
+        casadi expression (5,)
+            MX when *t* is MX, else SX.
+        """
+        terms = [ca.SX(0.0) if not isinstance(t, ca.MX) else ca.MX(0.0) for _ in _CHANNELS]
         for part in self.parts:
             terms[part.channel] = terms[part.channel] + part.expr(t)
         return ca.vertcat(*terms)
@@ -173,18 +211,48 @@ class DisturbanceProfile:
         return ca.Function("disturbance", [t], [self.expr(t)], ["t"], ["w"])
 
     def evaluate(self, t: float) -> np.ndarray:
-        """``w(t)`` as an array (5,)."""
+        """``w(t)`` as an array.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+
+        Returns
+        -------
+        ndarray (5,)
+        """
         return np.asarray(self.function(float(t)), dtype=float).ravel()
 
-    def sample(self, times) -> np.ndarray:
-        """``w`` at many times: array ``(N, 5)``."""
+    def sample(self, times: ArrayLike) -> np.ndarray:
+        """``w`` at many times.
+
+        Parameters
+        ----------
+        times : array_like (N,)
+            Times [s].
+
+        Returns
+        -------
+        ndarray (N, 5)
+        """
         times = np.atleast_1d(np.asarray(times, dtype=float)).ravel()
         if times.size == 0:
-            return np.zeros((0, len(DISTURBANCE_INPUT_NAMES)))
+            return np.zeros((0, len(_CHANNELS)))
         return np.asarray(self.function.map(times.size)(times.reshape(1, -1)), dtype=float).T
 
     def edges_until(self, t_end: float) -> tuple[float, ...]:
-        """Sorted distinct times ≤ *t_end* where the profile jumps."""
+        """Sorted distinct times ≤ *t_end* where the profile jumps.
+
+        Parameters
+        ----------
+        t_end : float
+            Last time of interest [s].
+
+        Returns
+        -------
+        tuple of float
+        """
         out = sorted({e for part in self.parts for e in part.edges_until(t_end)})
         return tuple(out)
 
@@ -204,14 +272,19 @@ class DisturbanceProfile:
         names = [n for n in (self.name, other.name) if n != "zero"]
         return DisturbanceProfile(self.parts + other.parts, " + ".join(names) or "zero")
 
-    def __radd__(self, other):
+    def __radd__(self, other: object) -> DisturbanceProfile:
         if other == 0:  # allows sum(profiles)
             return self
         return NotImplemented
 
 
 def zero() -> DisturbanceProfile:
-    """The zero profile ``w(t) = 0``."""
+    """The zero profile ``w(t) = 0``.
+
+    Returns
+    -------
+    DisturbanceProfile
+    """
     return DisturbanceProfile()
 
 
@@ -220,12 +293,23 @@ def _single(part: DisturbancePart, name: str) -> DisturbanceProfile:
 
 
 def step(amplitude: float, time: float, channel: str | int) -> DisturbanceProfile:
-    """Step of *amplitude* on *channel* switching on at *time* (value A for t ≥ time)."""
-    ch = channel_index(channel)
-    a, t0 = _number("amplitude", amplitude), _number("time", time)
-    return _single(
-        DisturbancePart("step", ch, a, time=t0), f"step({a:g} at {t0:g} s on {DISTURBANCE_INPUT_NAMES[ch]})"
-    )
+    """Step of *amplitude* on *channel* switching on at *time* (value A for t ≥ time).
+
+    Parameters
+    ----------
+    amplitude : float
+        A (units of the channel).
+    time : float
+        Switch-on time [s].
+    channel : str or int
+        Channel of ``w`` (see :func:`channel_index`).
+
+    Returns
+    -------
+    DisturbanceProfile
+    """
+    part = DisturbancePart("step", channel_index(channel), amplitude, time=time)
+    return _single(part, f"step({part.amplitude:g} at {part.time:g} s on {_CHANNELS[part.channel]})")
 
 
 def square_wave(
@@ -234,35 +318,65 @@ def square_wave(
     """Symmetric square wave ±*amplitude* with *period* [s] on *channel* from *start*.
 
     ``+A`` for ``(t − start) mod period < period/2``, ``−A`` otherwise, 0 before *start*.
-    The default is DESIGN §8 Fig. 10: 10 m/s² on the v channel, period 100 s.
+    The default is the paper's Fig. 10 test: 10 m/s² on the v channel, period 100 s.
+
+    Parameters
+    ----------
+    amplitude : float
+        A (units of the channel).
+    period : float
+        Period [s] (> 0).
+    channel : str or int
+        Channel of ``w`` (see :func:`channel_index`).
+    start : float
+        Switch-on time [s].
+
+    Returns
+    -------
+    DisturbanceProfile
     """
-    ch = channel_index(channel)
-    a = _number("amplitude", amplitude)
-    per = _number("period", period, positive=True)
-    t0 = _number("start", start)
-    return _single(
-        DisturbancePart("square", ch, a, time=t0, period=per),
-        f"square(±{a:g}, {per:g} s on {DISTURBANCE_INPUT_NAMES[ch]})",
-    )
+    part = DisturbancePart("square", channel_index(channel), amplitude, time=start, period=period)
+    return _single(part, f"square(±{part.amplitude:g}, {part.period:g} s on {_CHANNELS[part.channel]})")
 
 
 def sine(amplitude: float, frequency_hz: float, channel: str | int, phase: float = 0.0) -> DisturbanceProfile:
-    """Sinusoid ``A sin(2π f t + phase)`` on *channel*."""
-    ch = channel_index(channel)
-    a = _number("amplitude", amplitude)
-    f = _number("frequency_hz", frequency_hz)
-    ph = _number("phase", phase)
-    return _single(
-        DisturbancePart("sine", ch, a, frequency_hz=f, phase=ph),
-        f"sine({a:g}, {f:g} Hz on {DISTURBANCE_INPUT_NAMES[ch]})",
-    )
+    """Sinusoid ``A sin(2π f t + phase)`` on *channel*.
+
+    Parameters
+    ----------
+    amplitude : float
+        A (units of the channel).
+    frequency_hz : float
+        f [Hz].
+    channel : str or int
+        Channel of ``w`` (see :func:`channel_index`).
+    phase : float
+        Phase [rad].
+
+    Returns
+    -------
+    DisturbanceProfile
+    """
+    part = DisturbancePart("sine", channel_index(channel), amplitude, frequency_hz=frequency_hz, phase=phase)
+    return _single(part, f"sine({part.amplitude:g}, {part.frequency_hz:g} Hz on {_CHANNELS[part.channel]})")
 
 
 def acceleration(value: float, channel: str | int = "accel_v") -> DisturbanceProfile:
-    """Constant added term *value* on *channel* (an acceleration on accel_v/accel_omega)."""
-    ch = channel_index(channel)
-    a = _number("value", value)
-    return _single(DisturbancePart("constant", ch, a), f"constant({a:g} on {DISTURBANCE_INPUT_NAMES[ch]})")
+    """Constant added term *value* on *channel* (an acceleration on accel_v/accel_omega).
+
+    Parameters
+    ----------
+    value : float
+        The constant (units of the channel).
+    channel : str or int
+        Channel of ``w`` (see :func:`channel_index`).
+
+    Returns
+    -------
+    DisturbanceProfile
+    """
+    part = DisturbancePart("constant", channel_index(channel), require_finite("value", value))
+    return _single(part, f"constant({part.amplitude:g} on {_CHANNELS[part.channel]})")
 
 
 @dataclass(frozen=True)
@@ -286,13 +400,22 @@ class DisturbanceSpec:
     constant: bool
 
     def parameter_vector(self, params: RobotParameters | None = None) -> np.ndarray:
-        """Plant ``p`` (11,) of *params* with ε_d zeroed unless :attr:`constant`."""
+        """Plant ``p`` of *params* with ε_d zeroed unless :attr:`constant`.
+
+        Parameters
+        ----------
+        params : RobotParameters, optional
+            Default: the paper's parameters.
+
+        Returns
+        -------
+        ndarray
+            In the order of :data:`~dmeda_ctrl.config.ROBOT_PARAMETER_LAYOUT`.
+        """
         params = params or RobotParameters()
         p = np.asarray(params.as_vector(), dtype=float)
         if not self.constant:
-            names = RobotParameters.PARAMETER_NAMES
-            for key in ("disturbance_x", "disturbance_y", "disturbance_theta"):
-                p[names.index(key)] = 0.0
+            p = ROBOT_PARAMETER_LAYOUT.vector(dict.fromkeys(_CONSTANT_DISTURBANCE, 0.0), base=p)
         return p
 
 
@@ -301,6 +424,20 @@ def disturbance_from_spec(spec: str) -> DisturbanceSpec:
 
     ``none``: no ε_d and zero profile; ``constant``: the paper's ε_d; ``square``: ε_d plus
     :func:`square_wave` (±10 m/s², period 100 s) on ``accel_v``.
+
+    Parameters
+    ----------
+    spec : str
+        One of :data:`DISTURBANCE_SPECS` (case and surrounding space ignored).
+
+    Returns
+    -------
+    DisturbanceSpec
+
+    Raises
+    ------
+    ConfigError
+        Unknown spec (with a "did you mean").
     """
     key = str(spec).strip().lower()
     if key == "none":

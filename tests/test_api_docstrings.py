@@ -63,7 +63,6 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.models.closed_loop",
         "dmeda_ctrl.models.compiled",
         "dmeda_ctrl.models.derivation",
-        "dmeda_ctrl.models.disturbance",
         "dmeda_ctrl.models.eso",
         "dmeda_ctrl.models.metrics",
         "dmeda_ctrl.models.plant",
