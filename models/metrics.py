@@ -8,7 +8,7 @@ commands ``commands`` (N, 2) = (v_c, ω_c).
 
 Definitions (documented contract of ``dmeda track``)
 ----------------------------------------------------
-* position error ``e_p = |(x_r − x, y_r − y)|``; robot-frame errors (DESIGN §5)
+* position error ``e_p = |(x_r − x, y_r − y)|``; robot-frame errors (as in :mod:`.kinematic`)
   ``e_x = cos θ Δx + sin θ Δy``, ``e_y = −sin θ Δx + cos θ Δy``, ``e_θ = wrap(θ_r − θ)``
   with ``wrap`` onto (−π, π].
 * ``*_max`` are maxima of absolute values; ``*_rms`` are *sample* RMS values (the
@@ -35,10 +35,13 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.reference_table import REFERENCE_LAYOUT
 
 from .kinematic import wrap_angle
+from .plant import PLANT_STATES
 
 __all__ = [
     "TrackingMetrics",
@@ -51,15 +54,32 @@ __all__ = [
 ]
 
 
-def _series(name: str, values, n: int | None = None) -> np.ndarray:
+def _series(name: str, values: ArrayLike, n: int | None = None) -> np.ndarray:
     arr = np.asarray(values, dtype=float).ravel()
     if n is not None and arr.size != n:
         raise AnalysisError(f"{name} has {arr.size} samples, expected {n}")
     return arr
 
 
-def frame_errors(x, y, theta, x_r, y_r, theta_r):
-    """Robot-frame tracking errors ``(e_x, e_y, e_θ)`` of DESIGN §5 (arrays)."""
+def frame_errors(
+    x: ArrayLike, y: ArrayLike, theta: ArrayLike, x_r: ArrayLike, y_r: ArrayLike, theta_r: ArrayLike
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Robot-frame tracking errors ``(e_x, e_y, e_θ)`` (the numeric twin of
+    :func:`~.kinematic.tracking_errors`).
+
+    Parameters
+    ----------
+    x, y, theta : array_like
+        Pose samples [m, m, rad].
+    x_r, y_r, theta_r : array_like
+        Reference pose samples, same shape.
+
+    Returns
+    -------
+    e_x, e_y, e_theta : ndarray
+        ``e_x = cos θ Δx + sin θ Δy``, ``e_y = −sin θ Δx + cos θ Δy``,
+        ``e_θ = wrap(θ_r − θ)`` onto (−π, π].
+    """
     theta = np.asarray(theta, dtype=float)
     dx = np.asarray(x_r, dtype=float) - np.asarray(x, dtype=float)
     dy = np.asarray(y_r, dtype=float) - np.asarray(y, dtype=float)
@@ -67,17 +87,46 @@ def frame_errors(x, y, theta, x_r, y_r, theta_r):
     return c * dx + s * dy, -s * dx + c * dy, wrap_angle(np.asarray(theta_r, dtype=float) - theta)
 
 
-def position_error(t, x, y, x_r, y_r) -> np.ndarray:
-    """Euclidean position error ``|(x_r − x, y_r − y)|`` at each sample (N,)."""
+def position_error(t: ArrayLike, x: ArrayLike, y: ArrayLike, x_r: ArrayLike, y_r: ArrayLike) -> np.ndarray:
+    """Euclidean position error ``|(x_r − x, y_r − y)|`` at each sample.
+
+    Parameters
+    ----------
+    t : array_like (N,)
+        Sample times (only their number is used, to check the other series).
+    x, y, x_r, y_r : array_like (N,)
+        Position and reference position [m].
+
+    Returns
+    -------
+    ndarray (N,)
+    """
     n = _series("t", t).size
     parts = [_series(name, v, n) for name, v in (("x", x), ("y", y), ("x_r", x_r), ("y_r", y_r))]
     return np.hypot(parts[2] - parts[0], parts[3] - parts[1])
 
 
 def estimation_mask(
-    t, edges: Iterable[float] = (), edge_window: float = 2.0, startup_window: float = 2.0
+    t: ArrayLike, edges: Iterable[float] = (), edge_window: float = 2.0, startup_window: float = 2.0
 ) -> np.ndarray:
-    """Boolean mask of samples counted in the estimation error (outside all windows)."""
+    """Boolean mask of samples counted in the estimation error (outside all windows).
+
+    Parameters
+    ----------
+    t : array_like (N,)
+        Sample times [s].
+    edges : iterable of float
+        Jump times of the disturbance profile.
+    edge_window : float
+        Samples in ``[e, e + edge_window)`` after each edge ``e`` are excluded [s].
+    startup_window : float
+        Samples in ``[t[0], t[0] + startup_window)`` are excluded [s].
+
+    Returns
+    -------
+    ndarray of bool (N,)
+        True where a sample counts.
+    """
     t = _series("t", t)
     if edge_window < 0 or startup_window < 0:
         raise AnalysisError("edge_window and startup_window must be >= 0")
@@ -89,8 +138,21 @@ def estimation_mask(
     return keep
 
 
-def overshoot_percent(e_y, tolerance: float = 1e-6) -> float:
-    """Overshoot of the lateral error past zero relative to its initial value [%]."""
+def overshoot_percent(e_y: ArrayLike, tolerance: float = 1e-6) -> float:
+    """Overshoot of the lateral error past zero relative to its initial value [%].
+
+    Parameters
+    ----------
+    e_y : array_like (N,)
+        Lateral error samples [m], ``e_y[0]`` the initial offset.
+    tolerance : float
+        Minimum ``|e_y[0]|`` [m] for an overshoot to be defined (else 0).
+
+    Returns
+    -------
+    float
+        ``100 · max(0, max_t(−sign(e0) e_y(t))) / |e0|``.
+    """
     e_y = np.asarray(e_y, dtype=float).ravel()
     if e_y.size == 0 or not abs(e_y[0]) > tolerance:
         return 0.0
@@ -98,11 +160,11 @@ def overshoot_percent(e_y, tolerance: float = 1e-6) -> float:
     return float(100.0 * max(0.0, swing) / abs(e_y[0]))
 
 
-def _max(a) -> float:
+def _max(a: np.ndarray) -> float:
     return float(np.max(np.abs(a))) if np.size(a) else float("nan")
 
 
-def _rms(a) -> float:
+def _rms(a: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(a)))) if np.size(a) else float("nan")
 
 
@@ -139,11 +201,17 @@ class TrackingMetrics:
     startup_window: float = 2.0
 
     def to_dict(self) -> dict[str, float | None]:
-        """Plain dict of all fields."""
+        """Plain dict of all fields.
+
+        Returns
+        -------
+        dict
+            Field name -> value (``None`` for metrics that were not computed).
+        """
         return dataclasses.asdict(self)
 
 
-def _columns(name: str, arr, n: int, width: int) -> np.ndarray:
+def _columns(name: str, arr: ArrayLike, n: int, width: int) -> np.ndarray:
     a = np.asarray(arr, dtype=float)
     if a.ndim == 1:
         a = a.reshape(-1, 1)
@@ -152,14 +220,58 @@ def _columns(name: str, arr, n: int, width: int) -> np.ndarray:
     return a
 
 
+def _estimation_metrics(
+    t: np.ndarray,
+    z2: ArrayLike,
+    xt: ArrayLike,
+    edges: Iterable[float],
+    edge_window: float,
+    startup_window: float,
+) -> dict[str, float]:
+    """``|z2 − x_t|`` maximum and RMS (v channel; maximum on ω too) outside the windows."""
+    n = t.size
+    zz, xx = _columns("z2", z2, n, 1), _columns("xt", xt, n, 1)
+    if zz.shape[1] != xx.shape[1]:
+        raise AnalysisError(f"z2 and xt differ in shape: {zz.shape} vs {xx.shape}")
+    keep = estimation_mask(t, edges, edge_window, startup_window)
+    err = np.abs(zz - xx)[keep]
+    est = {
+        "disturbance_estimate_error_max": _max(err[:, 0]),
+        "disturbance_estimate_error_rms": _rms(err[:, 0]),
+    }
+    if zz.shape[1] > 1:
+        est["disturbance_estimate_error_omega_max"] = _max(err[:, 1])
+    return est
+
+
+def _command_metrics(commands: ArrayLike, v: np.ndarray, omega: np.ndarray) -> dict[str, float]:
+    """RMS of the velocity-loop errors ``v_c − v`` and ``ω_c − ω``."""
+    cm = _columns("commands", commands, v.size, 2)
+    return {
+        "command_velocity_error_rms": _rms(cm[:, 0] - v),
+        "command_angular_velocity_error_rms": _rms(cm[:, 1] - omega),
+    }
+
+
+def _sample_times(t: ArrayLike, settle_time: float) -> np.ndarray:
+    times = _series("t", t)
+    if times.size < 1:
+        raise AnalysisError("tracking metrics need at least one sample")
+    if np.any(np.diff(times) < 0):
+        raise AnalysisError("sample times must be non-decreasing")
+    if settle_time < 0:
+        raise AnalysisError(f"settle_time must be >= 0, got {settle_time}")
+    return times
+
+
 def tracking_metrics(
-    t,
-    states,
-    refs,
-    z2=None,
-    xt=None,
+    t: ArrayLike,
+    states: ArrayLike,
+    refs: ArrayLike,
+    z2: ArrayLike | None = None,
+    xt: ArrayLike | None = None,
     edges: Iterable[float] = (),
-    commands=None,
+    commands: ArrayLike | None = None,
     settle_time: float = 5.0,
     edge_window: float = 2.0,
     startup_window: float = 2.0,
@@ -172,8 +284,9 @@ def tracking_metrics(
     t : array_like (N,)
         Sample times, non-decreasing.
     states : array_like (N, 5)
-        ``(x, y, θ, v, ω)``.
+        Plant states in :data:`~.plant.PLANT_STATES` order ``(x, y, θ, v, ω)``.
     refs : array_like (N, >= 5)
+        References in :data:`~dmeda_ctrl.reference_table.REFERENCE_LAYOUT` order
         ``(x_r, y_r, θ_r, v_r, ω_r, ...)``.
     z2, xt : array_like (N,) or (N, 2), optional
         ESO disturbance estimate and true total disturbance (column 0 = v channel).
@@ -186,48 +299,34 @@ def tracking_metrics(
     lateral_tolerance : float
         Minimum |e_y(t0)| [m] for an overshoot to be defined.
 
+    Returns
+    -------
+    TrackingMetrics
+
     Raises
     ------
     AnalysisError
         Inconsistent shapes, fewer than 1 sample, only one of z2/xt, negative windows.
     """
-    t = _series("t", t)
+    t = _sample_times(t, settle_time)
     n = t.size
-    if n < 1:
-        raise AnalysisError("tracking metrics need at least one sample")
-    if np.any(np.diff(t) < 0):
-        raise AnalysisError("sample times must be non-decreasing")
-    if settle_time < 0:
-        raise AnalysisError(f"settle_time must be >= 0, got {settle_time}")
     st = _columns("states", states, n, 5)
     rf = _columns("refs", refs, n, 5)
-    ep = np.hypot(rf[:, 0] - st[:, 0], rf[:, 1] - st[:, 1])
-    ex, ey, eth = frame_errors(st[:, 0], st[:, 1], st[:, 2], rf[:, 0], rf[:, 1], rf[:, 2])
-    steady = (t - t[0]) >= settle_time
+    x, y, th, v, w = (st[:, PLANT_STATES.index(k)] for k in ("x", "y", "theta", "v", "omega"))
+    xr, yr, thr, vr, wr = (
+        rf[:, REFERENCE_LAYOUT.index(k)] for k in ("x_r", "y_r", "theta_r", "v_r", "omega_r")
+    )
+    ep = np.hypot(xr - x, yr - y)
+    ex, ey, eth = frame_errors(x, y, th, xr, yr, thr)
     rel = t - t[0]
+    steady = rel >= settle_time
     itae = float(np.sum(0.5 * np.diff(t) * (rel[1:] * ep[1:] + rel[:-1] * ep[:-1]))) if n > 1 else 0.0
-    est = {}
     if (z2 is None) != (xt is None):
         raise AnalysisError("give both z2 and xt for the disturbance-estimation metrics")
-    if z2 is not None:
-        zz, xx = _columns("z2", z2, n, 1), _columns("xt", xt, n, 1)
-        if zz.shape[1] != xx.shape[1]:
-            raise AnalysisError(f"z2 and xt differ in shape: {zz.shape} vs {xx.shape}")
-        keep = estimation_mask(t, edges, edge_window, startup_window)
-        err = np.abs(zz - xx)[keep]
-        est = {
-            "disturbance_estimate_error_max": _max(err[:, 0]),
-            "disturbance_estimate_error_rms": _rms(err[:, 0]),
-        }
-        if zz.shape[1] > 1:
-            est["disturbance_estimate_error_omega_max"] = _max(err[:, 1])
-    cmd = {}
-    if commands is not None:
-        cm = _columns("commands", commands, n, 2)
-        cmd = {
-            "command_velocity_error_rms": _rms(cm[:, 0] - st[:, 3]),
-            "command_angular_velocity_error_rms": _rms(cm[:, 1] - st[:, 4]),
-        }
+    est = (
+        {} if z2 is None or xt is None else _estimation_metrics(t, z2, xt, edges, edge_window, startup_window)
+    )
+    cmd = {} if commands is None else _command_metrics(commands, v, w)
     return TrackingMetrics(
         position_error_max=_max(ep),
         position_error_rms=_rms(ep),
@@ -240,8 +339,8 @@ def tracking_metrics(
         longitudinal_error_max=_max(ex),
         heading_error_max=_max(eth),
         heading_error_rms=_rms(eth),
-        velocity_error_rms=_rms(st[:, 3] - rf[:, 3]),
-        angular_velocity_error_rms=_rms(st[:, 4] - rf[:, 4]),
+        velocity_error_rms=_rms(v - vr),
+        angular_velocity_error_rms=_rms(w - wr),
         overshoot_percent=overshoot_percent(ey, lateral_tolerance),
         itae_position=itae,
         settle_time=float(settle_time),

@@ -64,7 +64,6 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.models.compiled",
         "dmeda_ctrl.models.derivation",
         "dmeda_ctrl.models.eso",
-        "dmeda_ctrl.models.metrics",
         "dmeda_ctrl.models.plant",
         "dmeda_ctrl.models.plots",
         "dmeda_ctrl.models.reference",
