@@ -182,3 +182,24 @@ def test_plots_headless_and_atomic(tmp_path):
     with pytest.raises(AnalysisError, match="give both z2 and xt"):
         tracking_figure(t, st, rf, z2=z2)
     assert not (tmp_path / "f.xyz").exists()
+
+
+def test_plots_refuse_non_finite_runs():
+    """A diverged run is never drawn: every figure refuses NaN/inf samples."""
+    from dmeda_ctrl.models.plots import comparison_figure, disturbance_figure, tracking_figure
+
+    t, st, rf = _line_run(n=51, duration=5.0, offset=lambda t: 0.5 * np.exp(-t))
+    bad = st.copy()
+    bad[30, 1] = np.nan
+    with pytest.raises(AnalysisError, match="cannot plot states: it has non-finite samples"):
+        tracking_figure(t, bad, rf)
+    with pytest.raises(AnalysisError, match=r"cannot plot runs\['b'\]: it has non-finite"):
+        comparison_figure(t, {"a": st, "b": bad}, rf)
+    z2 = np.zeros(t.size)
+    z2[-1] = np.inf
+    with pytest.raises(AnalysisError, match="cannot plot z2"):
+        disturbance_figure(t, z2, np.zeros(t.size))
+    t_bad = t.copy()
+    t_bad[0] = np.nan
+    with pytest.raises(AnalysisError, match="sample times are not finite"):
+        tracking_figure(t_bad, st, rf)
