@@ -1,6 +1,7 @@
 """Reference trajectories for tracking as named CasADi Functions of time.
 
-A reference at time ``t`` is the vector (common brief, DESIGN.md §5)::
+A reference at time ``t`` is the vector of
+:data:`~dmeda_ctrl.reference_table.REFERENCE_LAYOUT` (what the kinematic controller reads)::
 
     ref = (x_r, y_r, theta_r, v_r, omega_r, dv_r, domega_r)      # 7 entries
 
@@ -21,14 +22,8 @@ Conventions
 * Missing ``dv``/``domega`` are computed by finite differences (``numpy.gradient``,
   second order in the interior).
 
-File format (JSON)::
-
-    {"format": "dmeda-reference", "version": 1,
-     "t": [...], "x": [...], "y": [...], "theta": [...], "v": [...], "omega": [...],
-     "dv": [...], "domega": [...], "meta": {...}}
-
-``t, x, y, theta, v, omega`` are required; ``dv, domega, meta, format, version`` optional
-(if present, ``format`` must be ``"dmeda-reference"`` and ``version`` 1).
+The samples and their JSON file format are :class:`~dmeda_ctrl.reference_table.ReferenceTable`
+(the core type the planners write); this module turns them into CasADi Functions.
 """
 
 from __future__ import annotations
@@ -43,9 +38,10 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from dmeda_ctrl.errors import ReferenceFileError
-from dmeda_ctrl.options import require_finite
+from dmeda_ctrl.options import require_finite, require_positive
 from dmeda_ctrl.reference_table import (
     REFERENCE_FORMAT,
     REFERENCE_LAYOUT,
@@ -71,6 +67,9 @@ __all__ = [
 ]
 
 _METHODS = ("interpolant", "pw_lin")
+#: Entries that hold their end values outside a table's time span (the pose); the others
+#: (velocities, accelerations) are 0 there.
+_HELD = ("x_r", "y_r", "theta_r")
 
 
 @dataclass(frozen=True)
@@ -123,16 +122,46 @@ class Reference:
         """End time ``t0 + duration`` or ``None`` when unbounded."""
         return None if self.duration is None else self.t0 + self.duration
 
-    def expr(self, t):
-        """The reference as a CasADi expression (7,) of a symbolic *t*."""
+    def expr(self, t: ca.SX | ca.MX) -> ca.SX | ca.MX:
+        """The reference as a CasADi expression.
+
+        Parameters
+        ----------
+        t : casadi scalar
+            Symbolic time [s].
+
+        Returns
+        -------
+        casadi expression (7,)
+        """
         return self.function(t)
 
     def evaluate(self, t: float) -> np.ndarray:
-        """Reference vector (7,) at time *t*."""
+        """Reference vector at time *t*.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+
+        Returns
+        -------
+        ndarray (7,)
+        """
         return np.asarray(self.function(float(t)), dtype=float).ravel()
 
     def sample(self, times: Sequence[float] | np.ndarray) -> np.ndarray:
-        """References at many times: array ``(N, 7)``."""
+        """References at many times.
+
+        Parameters
+        ----------
+        times : array_like (N,)
+            Times [s].
+
+        Returns
+        -------
+        ndarray (N, 7)
+        """
         times = np.atleast_1d(np.asarray(times, dtype=float)).ravel()
         if times.size == 0:
             return np.zeros((0, len(REFERENCE_NAMES)))
@@ -140,9 +169,15 @@ class Reference:
         return np.asarray(out, dtype=float).T
 
     def initial_pose(self) -> tuple[float, float, float]:
-        """Pose ``(x_r, y_r, theta_r)`` at ``t0``."""
-        r = self.evaluate(self.t0)
-        return float(r[0]), float(r[1]), float(r[2])
+        """Pose at the start time.
+
+        Returns
+        -------
+        tuple of float
+            ``(x_r, y_r, theta_r)`` at ``t0``.
+        """
+        r = REFERENCE_LAYOUT.as_dict(self.evaluate(self.t0))
+        return r["x_r"], r["y_r"], r["theta_r"]
 
     def to_table(self, times: Sequence[float] | np.ndarray | None = None) -> ReferenceTable:
         """Sample into a :class:`~dmeda_ctrl.reference_table.ReferenceTable`.
@@ -170,7 +205,7 @@ class Reference:
         return ReferenceTable(times, *vals.T, meta=meta, name=self.name)
 
 
-def _analytic(name: str, t: ca.SX, ref: list, meta: dict) -> Reference:
+def _analytic(name: str, t: ca.SX, ref: list[Any], meta: dict[str, Any]) -> Reference:
     ref = [ca.SX(r) if not isinstance(r, ca.SX) else r for r in ref]
     fun = ca.Function("reference", [t], [ca.vertcat(*ref)], ["t"], ["ref"])
     return Reference(function=fun, name=name, duration=None, t0=0.0, meta=meta)
@@ -187,6 +222,19 @@ def line_reference(
 
     ``x_r = x0 + speed·cos(heading)·t``, ``y_r = y0 + speed·sin(heading)·t``,
     ``theta_r = heading``, ``v_r = speed``, ``omega_r = dv_r = domega_r = 0``.
+
+    Parameters
+    ----------
+    speed : float
+        Forward speed [m/s].
+    heading : float
+        Direction [rad].
+    start : tuple of float
+        Position ``(x0, y0)`` [m] at t = 0.
+
+    Returns
+    -------
+    Reference
     """
     speed = _finite("speed", speed)
     heading = _finite("heading", heading)
@@ -212,10 +260,21 @@ def circle_reference(
 
     At t = 0 the reference is at polar angle −π/2 about the centre, ``(cx, cy − R)``, with
     heading 0; ``omega_r = speed / radius`` so that ``omega_r / v_r = 1 / R``.
+
+    Parameters
+    ----------
+    radius : float
+        R [m] (> 0).
+    speed : float
+        Forward speed [m/s].
+    center : tuple of float
+        Centre ``(cx, cy)`` [m].
+
+    Returns
+    -------
+    Reference
     """
-    radius = _finite("radius", radius)
-    if radius <= 0:
-        raise ReferenceFileError(f"radius must be > 0, got {radius}")
+    radius = require_positive("radius", radius, ReferenceFileError)
     speed = _finite("speed", speed)
     cx, cy = (_finite("center", c) for c in center)
     t = ca.SX.sym("t")
@@ -227,14 +286,14 @@ def circle_reference(
 
 
 def table_reference(
-    t,
-    x,
-    y,
-    theta,
-    v,
-    omega,
-    dv=None,
-    domega=None,
+    t: ArrayLike,
+    x: ArrayLike,
+    y: ArrayLike,
+    theta: ArrayLike,
+    v: ArrayLike,
+    omega: ArrayLike,
+    dv: ArrayLike | None = None,
+    domega: ArrayLike | None = None,
     meta: Mapping[str, Any] | None = None,
     name: str = "table",
     method: str = "interpolant",
@@ -268,7 +327,7 @@ def table_reference(
     ReferenceFileError
         Unequal lengths, fewer than 2 samples, non-finite values, non-increasing *t*.
     """
-    table = ReferenceTable(t, x, y, theta, v, omega, dv=dv, domega=domega, meta=meta or {}, name=name)
+    table = ReferenceTable(t, x, y, theta, v, omega, dv=dv, domega=domega, meta=meta or {}, name=name)  # type: ignore[arg-type]
     return reference_from_table(table, method=method)
 
 
@@ -282,15 +341,16 @@ def _interpolated(table: ReferenceTable, method: str) -> ca.Function:
         inside = lut(clamped)
     elif method == "pw_lin":
         grid = ca.DM(tt)
-        inside = ca.vertcat(*[ca.pw_lin(clamped, grid, ca.DM(values[:, k])) for k in range(7)])
+        inside = ca.vertcat(*[ca.pw_lin(clamped, grid, ca.DM(col)) for col in values.T])
     else:
         raise ReferenceFileError(
             f"unknown interpolation method {method!r}{suggest(str(method), _METHODS)} "
             f"valid: {', '.join(_METHODS)}"
         )
     outside = ca.logic_or(ts < t0, ts > t1)
+    entries = REFERENCE_LAYOUT.split(inside)
     ref = ca.vertcat(
-        inside[0], inside[1], inside[2], *[ca.if_else(outside, 0.0, inside[k]) for k in range(3, 7)]
+        *(value if name in _HELD else ca.if_else(outside, 0.0, value) for name, value in entries.items())
     )
     return ca.Function("reference", [ts], [ref], ["t"], ["ref"])
 
@@ -385,6 +445,22 @@ def reference_from_spec(spec: str, method: str = "interpolant") -> Reference:
 
     ``"line"`` is :func:`line_reference` and ``"circle"`` :func:`circle_reference` with
     their defaults; files are read with :func:`load_reference` (*method* as there).
+
+    Parameters
+    ----------
+    spec : str
+        ``"line"``, ``"circle"`` or a path.
+    method : {"interpolant", "pw_lin"}
+        Interpolation of a file's samples.
+
+    Returns
+    -------
+    Reference
+
+    Raises
+    ------
+    ReferenceFileError
+        Unknown spec (with a "did you mean") or a bad file.
     """
     spec = str(spec).strip()
     if spec == "line":

@@ -65,7 +65,6 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.models.derivation",
         "dmeda_ctrl.models.eso",
         "dmeda_ctrl.models.plant",
-        "dmeda_ctrl.models.reference",
         "dmeda_ctrl.models.results",
         "dmeda_ctrl.models.simulate",
         "dmeda_ctrl.optim.acor",
