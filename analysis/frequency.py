@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.backends.backend_svg import FigureCanvasSVG
 from matplotlib.figure import Figure
 
 from dmeda_ctrl.errors import AnalysisError
@@ -37,7 +39,19 @@ __all__ = [
 
 
 def default_grid(lo: float = 1e-2, hi: float = 1e4, n: int = 1000) -> np.ndarray:
-    """Log-spaced frequency grid [rad/s]."""
+    """Log-spaced frequency grid [rad/s].
+
+    Parameters
+    ----------
+    lo, hi : float
+        First and last frequency [rad/s], ``0 < lo < hi``.
+    n : int
+        Number of points (>= 2).
+
+    Returns
+    -------
+    ndarray (n,)
+    """
     if not (0 < lo < hi) or n < 2:
         raise AnalysisError(f"invalid frequency grid lo={lo}, hi={hi}, n={n}")
     return np.logspace(math.log10(lo), math.log10(hi), int(n))
@@ -74,12 +88,30 @@ class FrequencyResponse:
         return np.degrees(np.unwrap(np.angle(self.response)))
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form."""
+        """Plain-dict form.
+
+        Returns
+        -------
+        dict
+            ``omega``, ``magnitude_db``, ``phase_deg`` (arrays).
+        """
         return {"omega": self.omega, "magnitude_db": self.magnitude_db, "phase_deg": self.phase_deg}
 
 
 def evaluate(sys: Any, omega: np.ndarray) -> np.ndarray:
-    """G(jω) of a SISO system on *omega*, vectorised (batched solves for state-space models)."""
+    """G(jω) of a SISO system on *omega*, vectorised (batched solves for state-space models).
+
+    Parameters
+    ----------
+    sys : control.StateSpace, control.TransferFunction or callable
+        A SISO system (state-space: ``C (jωI − A)⁻¹ B + D``; otherwise ``sys(jω)``).
+    omega : ndarray
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    ndarray of complex
+    """
     w = np.asarray(omega, dtype=float).ravel()
     if hasattr(sys, "A") and hasattr(sys, "B"):
         A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
@@ -92,7 +124,24 @@ def evaluate(sys: Any, omega: np.ndarray) -> np.ndarray:
 
 
 def frequency_response(sys: Any, omega: Sequence[float] | None = None) -> FrequencyResponse:
-    """Evaluate a SISO python-control system on *omega* (default :func:`default_grid`)."""
+    """Evaluate a SISO python-control system on *omega*.
+
+    Parameters
+    ----------
+    sys : control.StateSpace or control.TransferFunction
+        A SISO system.
+    omega : sequence of float, optional
+        Frequencies [rad/s], finite and > 0 (default :func:`default_grid`).
+
+    Returns
+    -------
+    FrequencyResponse
+
+    Raises
+    ------
+    AnalysisError
+        Bad frequencies or a MIMO system.
+    """
     w = default_grid() if omega is None else np.asarray(omega, dtype=float).ravel()
     if w.size == 0 or np.any(w <= 0) or not np.all(np.isfinite(w)):
         raise AnalysisError("frequencies must be finite and > 0")
@@ -101,7 +150,9 @@ def frequency_response(sys: Any, omega: Sequence[float] | None = None) -> Freque
     return FrequencyResponse(omega=w, response=evaluate(sys, w))
 
 
-def _new(figsize=(8.0, 5.0), rows=1, cols=1, **kw):
+def _new(
+    figsize: tuple[float, float] = (8.0, 5.0), rows: int = 1, cols: int = 1, **kw: Any
+) -> tuple[Figure, np.ndarray]:
     fig = Figure(figsize=figsize, dpi=100, layout="constrained")
     axes = fig.subplots(rows, cols, squeeze=False, **kw)
     return fig, axes
@@ -113,10 +164,23 @@ def bode_figure(
     title: str = "Bode diagram",
     margins: Mapping[str, Mapping[str, float]] | None = None,
 ) -> Figure:
-    """Bode magnitude/phase of several SISO systems (``label -> system``).
+    """Bode magnitude/phase of several SISO systems.
 
-    ``margins`` (``label -> {"gain_crossover_rad_s", "phase_margin_deg"}``) marks the
-    gain crossover and the phase margin.
+    Parameters
+    ----------
+    systems : mapping of str to system
+        ``label -> SISO system``.
+    omega : sequence of float, optional
+        Frequencies [rad/s] (default :func:`default_grid`).
+    title : str
+        Figure title.
+    margins : mapping, optional
+        ``label -> {"gain_crossover_rad_s", "phase_margin_deg"}``: marks the gain
+        crossover and the phase margin.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     fig, ax = _new((8.0, 6.0), 2, 1, sharex=True)
     for k, (label, sys) in enumerate(systems.items()):
@@ -161,6 +225,21 @@ def nyquist_figure(
     Loops with integrators leave the window at low frequency (|L| → ∞); the part that
     decides the margins (near −1) is what is shown.  The unit circle and the circle of
     radius 1/Ms around −1 are the usual guides.
+
+    Parameters
+    ----------
+    systems : mapping of str to system
+        ``label -> SISO loop transfer L``.
+    omega : sequence of float, optional
+        Frequencies [rad/s] (default: 1e-3 … 1e5, 4000 points).
+    title : str
+        Figure title.
+    radius : float
+        Half-width of the square window around the origin.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     fig, axes = _new((6.5, 6.0))
     ax = axes[0, 0]
@@ -195,6 +274,19 @@ def pole_map_figure(
 
     The closed loop spans −0.2 … −400 rad/s, so a linear axis would hide the slow poles
     that matter; the symlog axis is linear in [−1, 1].
+
+    Parameters
+    ----------
+    groups : mapping of str to sequence of complex
+        ``label -> poles``.
+    title : str
+        Figure title.
+    zeros : mapping of str to sequence of complex, optional
+        ``label -> zeros``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     fig, axes = _new((8.0, 4.8))
     ax = axes[0, 0]
@@ -223,7 +315,21 @@ def sensitivity_figure(
     omega: Sequence[float] | None = None,
     title: str = "Sensitivity S and complementary sensitivity T",
 ) -> Figure:
-    """|S(jω)| and |T(jω)| for each channel (``label -> (S, T)``), with the Ms peak marked."""
+    """|S(jω)| and |T(jω)| for each channel, with the −3 dB and 0 dB guides.
+
+    Parameters
+    ----------
+    loops : mapping of str to (system, system)
+        ``label -> (S, T)``.
+    omega : sequence of float, optional
+        Frequencies [rad/s] (default :func:`default_grid`).
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig, axes = _new((8.0, 4.8))
     ax = axes[0, 0]
     for label, (S, T) in loops.items():
@@ -254,8 +360,28 @@ def sweep_figure(
     """Grid of panels: ``curves = {panel title: {label: y values}}`` over *x* (log x).
 
     Panels are log-log except those in ``linear_panels`` (linear y, e.g. damping ratios
-    that may be negative); ``floor = {panel: y_min}`` sets a lower y limit.
-    ``marks = {label: {panel title: y, "x": x}}`` adds single points (e.g. the paper's gains).
+    that may be negative).
+
+    Parameters
+    ----------
+    x : sequence of float
+        Abscissa (> 0, log axis).
+    curves : mapping
+        ``{panel title: {label: y values}}``.
+    marks : mapping, optional
+        ``{label: {panel title: y, "x": x}}``: single points (e.g. the paper's gains).
+    xlabel : str
+        Abscissa label.
+    title : str
+        Figure title.
+    linear_panels : sequence of str
+        Panels with a linear y axis.
+    floor : mapping of str to float, optional
+        ``{panel: y_min}``: lower y limits.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     n = len(curves)
     cols = 2 if n > 1 else 1
@@ -290,9 +416,19 @@ def sweep_figure(
 
 
 def figure_png(fig: Figure, dpi: int = 110) -> bytes:
-    """PNG bytes of *fig* (Agg canvas)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    """PNG bytes of *fig* (Agg canvas).
 
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    dpi : int
+        Resolution.
+
+    Returns
+    -------
+    bytes
+    """
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
@@ -300,14 +436,34 @@ def figure_png(fig: Figure, dpi: int = 110) -> bytes:
 
 
 def figure_base64(fig: Figure, dpi: int = 110) -> str:
-    """``data:image/png;base64,...`` URI of *fig* for self-contained HTML."""
+    """``data:image/png;base64,...`` URI of *fig* for self-contained HTML.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    dpi : int
+        Resolution.
+
+    Returns
+    -------
+    str
+    """
     return "data:image/png;base64," + base64.b64encode(figure_png(fig, dpi)).decode("ascii")
 
 
 def figure_svg(fig: Figure) -> bytes:
-    """SVG bytes of *fig* (vector output for publications)."""
-    from matplotlib.backends.backend_svg import FigureCanvasSVG
+    """SVG bytes of *fig* (vector output for publications).
 
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+
+    Returns
+    -------
+    bytes
+    """
     FigureCanvasSVG(fig)
     buf = io.BytesIO()
     fig.savefig(buf, format="svg")

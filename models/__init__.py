@@ -2,14 +2,15 @@
 
 Modules
 -------
-plant        reduced differential-drive dynamics (DESIGN.md §3)
+plant        reduced differential-drive dynamics M̄ V̇ + Sᵀ(F + ε_d) = B̄ τ (paper Eq. 7-8)
 derivation   Lagrange derivation of M(q), V_m, B, A, S and the reduction with S(q)
 reference    line / circle / table reference trajectories, reference files
 disturbance  time-varying disturbance profiles and the CLI specs
-eso          linear and ``fal`` extended state observer (§4)
-kinematic    Kanayama kinematic controller and its exact time derivative (§5)
+eso          linear and ``fal`` extended state observer (paper Eq. 9-11)
+kinematic    Kanayama kinematic controller and its exact time derivative (paper Eq. 12)
 velocity     pluggable velocity-controller interface and registry
-dme_da       DME-DA dynamic (velocity) controller with ESO compensation
+baselines    the paper's baselines PSO-GA-PID, ACO-NN, GA-SMC
+dme_da       DME-DA dynamic (velocity) controller with ESO compensation (paper Eq. 13)
 closed_loop  plant + ESO + controllers assembled into named CasADi Functions
 simulate     compiled fixed-step RK4 and CVODES simulation, SimulationResult
 results      SimulationResult and its assembly (outputs, metrics, columns)
