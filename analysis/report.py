@@ -15,11 +15,14 @@ import dataclasses
 import math
 import os
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import jinja2
 import numpy as np
+from matplotlib.figure import Figure
 
 from dmeda_ctrl.config import RECOMMENDED_ESO_BANDWIDTH, Config, ESOGains, config_to_dict, default_config
 from dmeda_ctrl.errors import AnalysisError
@@ -28,15 +31,42 @@ from dmeda_ctrl.io import atomic_write_bytes, atomic_write_text, dumps_json
 from . import frequency as fq
 from .error_models import kinematic_error_model, straight_line_kinematic_poles, tracking_error_model
 from .loops import loop_analysis
-from .observer import SquareWaveSpec, analyse_observer, observer_sweep, recommend_bandwidth
+from .observer import (
+    ObserverAnalysis,
+    ObserverSweep,
+    Recommendation,
+    SquareWaveSpec,
+    analyse_observer,
+    observer_sweep,
+    recommend_bandwidth,
+)
+from .observer_sim import noise_response, residual_oscillation, simulated_square_wave_error
 from .stability import stability
 
-__all__ = ["ReportResult", "build_report_data", "write_report", "eso_choice"]
+__all__ = ["ReportData", "ReportResult", "build_report_data", "write_report", "eso_choice"]
 
 
 def eso_choice(choice: str | ESOGains, config: Config | None = None) -> ESOGains:
-    """``"paper"`` (β1 = 160, β2 = 110), ``"recommended"`` (ω_o = RECOMMENDED_ESO_BANDWIDTH),
-    ``"config"`` (``config.eso``) or an :class:`ESOGains`."""
+    """Observer gains by name.
+
+    Parameters
+    ----------
+    choice : {"paper", "recommended", "config"} or ESOGains
+        ``"paper"`` (β1 = 160, β2 = 110), ``"recommended"`` (bandwidth parameterisation at
+        ω_o = ``RECOMMENDED_ESO_BANDWIDTH``), ``"config"`` (``config.eso``) or gains
+        (returned as they are).
+    config : Config, optional
+        Configuration for ``"config"`` (default :func:`~dmeda_ctrl.config.default_config`).
+
+    Returns
+    -------
+    ESOGains
+
+    Raises
+    ------
+    AnalysisError
+        Unknown name.
+    """
     if isinstance(choice, ESOGains):
         return choice
     if choice == "paper":
@@ -70,7 +100,13 @@ class ReportResult:
     seconds: float
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form."""
+        """Plain-dict form (for JSON).
+
+        Returns
+        -------
+        dict
+            ``html``, ``files`` (str), ``seconds`` and ``summary``.
+        """
         return {
             "html": str(self.html),
             "files": [str(f) for f in self.files],
@@ -101,7 +137,7 @@ def _small(x: float, floor: float = 1e-9) -> str:
     return f"< {floor:g}" if abs(float(x)) < floor else _fmt(x, 3)
 
 
-def _pole_text(poles) -> str:
+def _pole_text(poles: Any) -> str:
     out = []
     poles = np.asarray(poles, dtype=complex)
     poles = poles[np.lexsort((poles.imag, -poles.real))]
@@ -112,26 +148,55 @@ def _pole_text(poles) -> str:
 
 
 @dataclass
-class _Data:
+class ReportData:
+    """What the studies produce (:func:`build_report_data`).
+
+    Attributes
+    ----------
+    context : dict
+        Template context of ``report.html.j2`` (formatted strings and rows).
+    figures : dict of str to matplotlib.figure.Figure
+        The report's figures by name.
+    summary : dict
+        The key numbers (``summary.json``): stability verdict, margins, observer study.
+    """
+
     context: dict[str, Any] = field(default_factory=dict)
-    figures: dict[str, Any] = field(default_factory=dict)
+    figures: dict[str, Figure] = field(default_factory=dict)
     summary: dict[str, Any] = field(default_factory=dict)
 
 
-def _observer_section(
-    data: _Data,
-    config: Config,
-    analysed: ESOGains,
-    other: ESOGains,
-    quick: bool,
-    simulate_square: bool,
-    rec: Any,
-) -> None:
-    from .observer_sim import simulated_square_wave_error
+@dataclass(frozen=True)
+class _Study:
+    """Settings shared by the parts of the observer study."""
 
-    spec = SquareWaveSpec()
+    spec: SquareWaveSpec
+    duration: float  # nonlinear square-wave runs [s]
+    quick: bool
+    simulate: bool  # run the nonlinear simulations at all
+
+
+#: Label of the paper's gains in the observer tables (the reference row of the study).
+_PAPER_LABEL = "paper (β1=160, β2=110)"
+_SQUARE_PANEL = "square-wave error outside 2 s windows [m/s²]"
+_BW_PANEL = "disturbance bandwidth ω_b [rad/s]"
+_NOISE_PANEL = "noise gain y → z2 [1/s]"
+_DAMPING_PANEL = "tracking loop: smallest damping ratio"
+#: Floor of the log axes: the exact linear error of fast observers is ~1e-30.
+_TINY = 1e-9
+
+
+def _loop_damping(config: Config, gains: ESOGains) -> float:
+    """Smallest damping ratio of the linearised tracking loop with observer *gains*."""
+    return float(stability(tracking_error_model(config, eso=gains), lyapunov=False).min_damping)
+
+
+def _observer_choices(
+    analysed: ESOGains, other: ESOGains, rec: Recommendation, quick: bool
+) -> tuple[dict[str, ESOGains], set[str]]:
+    """The gain sets of the observer table and the labels simulated in the time domain."""
     choices = {
-        "paper (β1=160, β2=110)": ESOGains.paper(),
+        _PAPER_LABEL: ESOGains.paper(),
         f"toolbox default (RECOMMENDED_ESO_BANDWIDTH = {RECOMMENDED_ESO_BANDWIDTH:g})": ESOGains.from_bandwidth(
             RECOMMENDED_ESO_BANDWIDTH
         ),
@@ -139,43 +204,52 @@ def _observer_section(
     if rec.gains not in choices.values():
         choices[f"this study's recommendation (ω_o = {rec.bandwidth:g})"] = rec.gains
     choices["fal α=0.5, δ=0.01 with paper β"] = ESOGains(160.0, 110.0, alpha=0.5, delta=0.01)
-    simulated_rows = set(choices) if not quick else {"paper (β1=160, β2=110)"}
+    simulated = set(choices) if not quick else {_PAPER_LABEL}
     if analysed not in choices.values():
         choices["analysed (config)"] = analysed
     if other not in choices.values():
         choices["comparison"] = other
-    duration = 120.0 if quick else 300.0
+    return choices, simulated
+
+
+def _observer_row(label: str, g: ESOGains, a: ObserverAnalysis, sim: Any, tl: Any) -> dict[str, Any]:
+    """One formatted row of the observer table."""
+    return {
+        "label": label,
+        "beta1": _fmt(g.beta1),
+        "beta2": _fmt(g.beta2),
+        "alpha": _fmt(g.alpha),
+        "beta2_eff": _fmt(a.beta2),
+        "poles": _pole_text(a.poles),
+        "zeta": _fmt(a.damping, 3),
+        "tau": _fmt(a.slowest_time_constant_s),
+        "ts": _fmt(a.settling_time_2pct_s),
+        "bw": _fmt(a.disturbance_bandwidth_rad_s),
+        "bw_an": _fmt(a.disturbance_bandwidth_analytic_rad_s),
+        "noise_peak": _fmt(a.noise_gain_peak),
+        "noise_h2": _fmt(a.noise_gain_h2),
+        "sq_lin": _small(a.square_wave.max_outside_windows),
+        "sq_sim": _fmt(sim.max_outside_windows) if sim else "not run",
+        "euler": _fmt(a.stable),
+        "loop_zeta": _fmt(tl.min_damping, 3),
+        "loop_abscissa": _fmt(tl.spectral_abscissa),
+    }
+
+
+def _observer_table(
+    data: ReportData, config: Config, choices: dict[str, ESOGains], simulated: set[str], study: _Study
+) -> dict[str, dict[str, Any]]:
+    """Analyse every gain set of *choices*: the table rows and the summary by label."""
     rows, summary = [], {}
     for label, g in choices.items():
-        a = analyse_observer(g, sample_time=1e-3, square_wave=spec)
+        a = analyse_observer(g, sample_time=1e-3, square_wave=study.spec)
         sim = (
-            simulated_square_wave_error(g, config, duration=duration)[0]
-            if simulate_square and label in simulated_rows
+            simulated_square_wave_error(g, config, duration=study.duration)[0]
+            if study.simulate and label in simulated
             else None
         )
         tl = stability(tracking_error_model(config, eso=g), lyapunov=False)
-        rows.append(
-            {
-                "label": label,
-                "beta1": _fmt(g.beta1),
-                "beta2": _fmt(g.beta2),
-                "alpha": _fmt(g.alpha),
-                "beta2_eff": _fmt(a.beta2),
-                "poles": _pole_text(a.poles),
-                "zeta": _fmt(a.damping, 3),
-                "tau": _fmt(a.slowest_time_constant_s),
-                "ts": _fmt(a.settling_time_2pct_s),
-                "bw": _fmt(a.disturbance_bandwidth_rad_s),
-                "bw_an": _fmt(a.disturbance_bandwidth_analytic_rad_s),
-                "noise_peak": _fmt(a.noise_gain_peak),
-                "noise_h2": _fmt(a.noise_gain_h2),
-                "sq_lin": _small(a.square_wave.max_outside_windows),
-                "sq_sim": _fmt(sim.max_outside_windows) if sim else "not run",
-                "euler": _fmt(a.stable),
-                "loop_zeta": _fmt(tl.min_damping, 3),
-                "loop_abscissa": _fmt(tl.spectral_abscissa),
-            }
-        )
+        rows.append(_observer_row(label, g, a, sim, tl))
         summary[label] = {
             "poles": a.poles,
             "disturbance_bandwidth_rad_s": a.disturbance_bandwidth_rad_s,
@@ -188,6 +262,11 @@ def _observer_section(
         }
     data.context["observer_rows"] = rows
     data.summary["observer"] = summary
+    return summary
+
+
+def _recommendation_context(data: ReportData, rec: Recommendation) -> None:
+    """The recommended bandwidth, its reasons and the table of candidates."""
     data.context["recommendation"] = rec.to_dict()
     data.context["rec_rows"] = [
         {
@@ -205,108 +284,120 @@ def _observer_section(
         for r in rec.table
     ]
     data.summary["recommendation"] = {k: v for k, v in rec.to_dict().items() if k != "candidates"}
-    paper = analyse_observer(ESOGains.paper(), square_wave=spec)
-    p_slow = complex(paper.poles[-1]).real
-    psim = summary["paper (β1=160, β2=110)"]["square_wave_error_max_simulated"]
+
+
+def _paper_context(data: ReportData, paper: ObserverAnalysis, simulated: float | None, study: _Study) -> None:
+    """The numbers of the report's paragraph on the paper's (slow) observer."""
+    linear = paper.square_wave.max_outside_windows
     sim_text = (
         "not run"
-        if psim is None
+        if simulated is None
         else (
-            f"{psim:.4g} m/s², {100 * abs(psim / paper.square_wave.max_outside_windows - 1):.2g} % from the linear value"
-            f" ({duration:g} s run)"
+            f"{simulated:.4g} m/s², {100 * abs(simulated / linear - 1):.2g} % from the linear value"
+            f" ({study.duration:g} s run)"
         )
     )
     data.context["paper"] = {
         "poles": _pole_text(paper.poles),
-        "slow": _fmt(p_slow),
+        "slow": _fmt(complex(paper.poles[-1]).real),
         "tau": _fmt(paper.slowest_time_constant_s, 3),
         "wn": _fmt(paper.natural_frequency, 3),
         "approx_slow": _fmt(paper.beta2 / paper.beta1, 4),
         "sim": sim_text,
-        "approx_tau": _fmt(160.0 / 110.0, 3),
+        "approx_tau": _fmt(paper.beta1 / paper.beta2, 3),
         "ts": _fmt(paper.settling_time_2pct_s, 3),
         "zeta": _fmt(paper.damping, 3),
         "bw": _fmt(paper.disturbance_bandwidth_rad_s, 3),
-        "residual_2s": _fmt(paper.square_wave.max_outside_windows / (2 * spec.amplitude) * 100, 3),
-        "sq": _fmt(paper.square_wave.max_outside_windows, 3),
-        "edge": _fmt(2 * spec.amplitude),
+        "residual_2s": _fmt(linear / (2 * study.spec.amplitude) * 100, 3),
+        "sq": _fmt(linear, 3),
+        "edge": _fmt(2 * study.spec.amplitude),
     }
-    # sweep
-    ws = np.geomspace(1.0, 300.0, 7 if quick else 16)
-    sw = observer_sweep(ws, square_wave=spec)
-    loop_zeta = [
-        stability(
-            tracking_error_model(config, eso=ESOGains.from_bandwidth(float(w))), lyapunov=False
-        ).min_damping
-        for w in ws
-    ]
-    sim_ws = np.array([2.0, 5.0, 10.0, 20.0, 50.0, 100.0]) if not quick else np.zeros(0)
-    sims = (
-        [
-            simulated_square_wave_error(ESOGains.from_bandwidth(float(w)), config, duration=duration)[
-                0
-            ].max_outside_windows
-            for w in sim_ws
-        ]
-        if simulate_square
-        else []
-    )
-    paper_sim = summary["paper (β1=160, β2=110)"]["square_wave_error_max_simulated"]
-    paper_loop = summary["paper (β1=160, β2=110)"]["tracking_loop_min_damping"]
+
+
+def _mark(analysis: ObserverAnalysis, x: float, damping: float) -> dict[str, float]:
+    """One gain set as a point on each panel of the sweep figure."""
+    return {
+        "x": x,
+        _BW_PANEL: analysis.disturbance_bandwidth_rad_s,
+        _NOISE_PANEL: analysis.noise_gain_peak,
+        _SQUARE_PANEL: max(analysis.square_wave.max_outside_windows, _TINY),
+        _DAMPING_PANEL: damping,
+    }
+
+
+def _sweep_figure(
+    ws: np.ndarray,
+    sw: ObserverSweep,
+    loop_zeta: list[float],
+    marks: dict[str, dict[str, float]],
+    simulated: tuple[np.ndarray, list[float], float | None, float],
+) -> Figure:
+    """The four-panel bandwidth sweep, with the nonlinear simulations on the error panel."""
     curves = {
-        "disturbance bandwidth ω_b [rad/s]": {
-            "β2/(s²+β1 s+β2), −3 dB": sw.column("disturbance_bandwidth_rad_s")
-        },
-        "noise gain y → z2 [1/s]": {
+        _BW_PANEL: {"β2/(s²+β1 s+β2), −3 dB": sw.column("disturbance_bandwidth_rad_s")},
+        _NOISE_PANEL: {
             "peak β2/β1": sw.column("noise_gain_peak"),
             "H2 β2/√(2β1)": sw.column("noise_gain_h2"),
         },
-        "square-wave error outside 2 s windows [m/s²]": {
-            "linear, exact": sw.column("square_wave_error_max_linear")
-        },
-        "tracking loop: smallest damping ratio": {"linearised full loop": np.array(loop_zeta)},
+        _SQUARE_PANEL: {"linear, exact": np.maximum(sw.column("square_wave_error_max_linear"), _TINY)},
+        _DAMPING_PANEL: {"linearised full loop": np.array(loop_zeta)},
     }
-    marks = {
-        "paper gains": {
-            "x": paper.disturbance_bandwidth_rad_s * 0 + paper.natural_frequency,
-            "disturbance bandwidth ω_b [rad/s]": paper.disturbance_bandwidth_rad_s,
-            "noise gain y → z2 [1/s]": paper.noise_gain_peak,
-            "square-wave error outside 2 s windows [m/s²]": paper.square_wave.max_outside_windows,
-            "tracking loop: smallest damping ratio": paper_loop or math.nan,
-        }
-    }
-    ra = analyse_observer(rec.gains, square_wave=spec)
-    marks[f"recommended ω_o = {rec.bandwidth:g}"] = {
-        "x": rec.bandwidth,
-        "disturbance bandwidth ω_b [rad/s]": ra.disturbance_bandwidth_rad_s,
-        "noise gain y → z2 [1/s]": ra.noise_gain_peak,
-        "square-wave error outside 2 s windows [m/s²]": max(ra.square_wave.max_outside_windows, 1e-9),
-        "tracking loop: smallest damping ratio": stability(
-            tracking_error_model(config, eso=rec.gains), lyapunov=False
-        ).min_damping,
-    }
-    curves["square-wave error outside 2 s windows [m/s²]"] = {
-        k: np.maximum(v, 1e-9) for k, v in curves["square-wave error outside 2 s windows [m/s²]"].items()
-    }
-    marks["paper gains"]["square-wave error outside 2 s windows [m/s²]"] = max(
-        marks["paper gains"]["square-wave error outside 2 s windows [m/s²]"], 1e-9
-    )
     fig = fq.sweep_figure(
         ws,
         curves,
         marks,
-        linear_panels=("tracking loop: smallest damping ratio",),
-        floor={"square-wave error outside 2 s windows [m/s²]": 1e-9},
+        linear_panels=(_DAMPING_PANEL,),
+        floor={_SQUARE_PANEL: _TINY},
         xlabel="ω_o [rad/s] (paper's gains at ω_n = √β2)",
         title="ESO gain study: speed vs noise (bandwidth parameterisation β1=2ω_o, β2=ω_o²)",
     )
+    sim_ws, sims, paper_sim, paper_wn = simulated
     if sims or paper_sim:
         ax = fig.axes[2]
-        ax.loglog(sim_ws, np.maximum(sims, 1e-9), "s", mfc="none", label="nonlinear simulation")
+        ax.loglog(sim_ws, np.maximum(sims, _TINY), "s", mfc="none", label="nonlinear simulation")
         if paper_sim:
-            ax.loglog([paper.natural_frequency], [paper_sim], "D", mfc="none", label="paper, simulation")
+            ax.loglog([paper_wn], [paper_sim], "D", mfc="none", label="paper, simulation")
         ax.legend(fontsize=7)
-    data.figures["observer_sweep"] = fig
+    return fig
+
+
+def _sweep_section(
+    data: ReportData,
+    config: Config,
+    rec: Recommendation,
+    paper: ObserverAnalysis,
+    paper_row: Mapping[str, Any],
+    study: _Study,
+) -> None:
+    """Linear sweep over the ESO bandwidth, nonlinear spot checks, figure and tables."""
+    ws = np.geomspace(1.0, 300.0, 7 if study.quick else 16)
+    sw = observer_sweep(ws, square_wave=study.spec)
+    loop_zeta = [_loop_damping(config, ESOGains.from_bandwidth(float(w))) for w in ws]
+    sim_ws = np.array([2.0, 5.0, 10.0, 20.0, 50.0, 100.0]) if not study.quick else np.zeros(0)
+    sims = (
+        [
+            simulated_square_wave_error(ESOGains.from_bandwidth(float(w)), config, duration=study.duration)[
+                0
+            ].max_outside_windows
+            for w in sim_ws
+        ]
+        if study.simulate
+        else []
+    )
+    paper_sim = paper_row["square_wave_error_max_simulated"]
+    marks = {
+        "paper gains": _mark(
+            paper, paper.natural_frequency, paper_row["tracking_loop_min_damping"] or math.nan
+        ),
+        f"recommended ω_o = {rec.bandwidth:g}": _mark(
+            analyse_observer(rec.gains, square_wave=study.spec),
+            rec.bandwidth,
+            _loop_damping(config, rec.gains),
+        ),
+    }
+    data.figures["observer_sweep"] = _sweep_figure(
+        ws, sw, loop_zeta, marks, (sim_ws, sims, paper_sim, paper.natural_frequency)
+    )
     data.context["sweep_rows"] = [
         {
             "w": _fmt(w, 3),
@@ -326,51 +417,71 @@ def _observer_section(
         )
     ]
     data.context["sim_rows"] = [{"w": _fmt(w, 3), "sq": _fmt(s, 3)} for w, s in zip(sim_ws, sims)]
-    if simulate_square:
-        from .observer_sim import residual_oscillation
 
-        osc_ws = (5.0, 10.0, 20.0, rec.bandwidth) if not quick else (10.0,)
-        osc = []
-        for w in dict.fromkeys(osc_ws):
-            g = ESOGains.from_bandwidth(float(w))
-            st = stability(tracking_error_model(config, eso=g), lyapunov=False)
-            r = residual_oscillation(
-                g, config, duration=40.0 if quick else 80.0, settle=25.0 if quick else 50.0
-            )
-            osc.append(
-                {
-                    "w": _fmt(w, 3),
-                    "abscissa": _fmt(st.spectral_abscissa, 3),
-                    "zeta": _fmt(st.min_damping, 3),
-                    "verdict": st.verdict,
-                    "ey": _fmt(r["lateral_error_peak_to_peak_m"], 3),
-                    "om": _fmt(r["yaw_rate_peak_rad_s"], 3),
-                }
-            )
-        data.context["osc_rows"] = osc
-    else:
-        data.context["osc_rows"] = []
-    data.context["noise_rows"] = []
-    if simulate_square and not quick:
-        from .observer_sim import noise_response
 
-        for label, g in choices.items():
-            if not g.is_linear:
-                continue
-            r = noise_response(g, config)
-            data.context["noise_rows"].append(
-                {
-                    "label": label,
-                    "z2": _fmt(r["z2_error_std"], 3),
-                    "tau": _fmt(r["torque_std"], 3),
-                    "pos": _fmt(r["steady_position_error_max_m"] * 1e3, 3),
-                }
-            )
+def _oscillation_rows(config: Config, rec: Recommendation, quick: bool) -> list[dict[str, Any]]:
+    """Nonlinear check of the damping rule: residual oscillation after a lateral offset."""
+    rows = []
+    for w in dict.fromkeys((5.0, 10.0, 20.0, rec.bandwidth) if not quick else (10.0,)):
+        g = ESOGains.from_bandwidth(float(w))
+        st = stability(tracking_error_model(config, eso=g), lyapunov=False)
+        r = residual_oscillation(g, config, duration=40.0 if quick else 80.0, settle=25.0 if quick else 50.0)
+        rows.append(
+            {
+                "w": _fmt(w, 3),
+                "abscissa": _fmt(st.spectral_abscissa, 3),
+                "zeta": _fmt(st.min_damping, 3),
+                "verdict": st.verdict,
+                "ey": _fmt(r["lateral_error_peak_to_peak_m"], 3),
+                "om": _fmt(r["yaw_rate_peak_rad_s"], 3),
+            }
+        )
+    return rows
+
+
+def _noise_rows(config: Config, choices: Mapping[str, ESOGains]) -> list[dict[str, Any]]:
+    """Measurement noise in the time domain for every linear gain set."""
+    rows = []
+    for label, g in choices.items():
+        if not g.is_linear:
+            continue
+        r = noise_response(g, config)
+        rows.append(
+            {
+                "label": label,
+                "z2": _fmt(r["z2_error_std"], 3),
+                "tau": _fmt(r["torque_std"], 3),
+                "pos": _fmt(r["steady_position_error_max_m"] * 1e3, 3),
+            }
+        )
+    return rows
+
+
+def _observer_section(
+    data: ReportData,
+    config: Config,
+    analysed: ESOGains,
+    other: ESOGains,
+    quick: bool,
+    simulate_square: bool,
+    rec: Recommendation,
+) -> None:
+    """The ESO gain study: table of gain sets, recommendation, paper's observer, sweep, checks."""
+    study = _Study(SquareWaveSpec(), 120.0 if quick else 300.0, quick, simulate_square)
+    choices, simulated = _observer_choices(analysed, other, rec, quick)
+    summary = _observer_table(data, config, choices, simulated, study)
+    _recommendation_context(data, rec)
+    paper = analyse_observer(ESOGains.paper(), square_wave=study.spec)
+    paper_row = summary[_PAPER_LABEL]
+    _paper_context(data, paper, paper_row["square_wave_error_max_simulated"], study)
+    _sweep_section(data, config, rec, paper, paper_row, study)
+    data.context["osc_rows"] = _oscillation_rows(config, rec, quick) if simulate_square else []
+    data.context["noise_rows"] = _noise_rows(config, choices) if simulate_square and not quick else []
     groups = {label: analyse_observer(g).poles for label, g in choices.items()}
     data.figures["eso_poles"] = fq.pole_map_figure(groups, title="ESO error-dynamics poles (per channel)")
 
 
-def _loop_section(data: _Data, config: Config, analysed: ESOGains, other: ESOGains) -> None:
+def _loop_section(data: ReportData, config: Config, analysed: ESOGains, other: ESOGains) -> None:
     la = loop_analysis(config, eso=analysed)
     lo = loop_analysis(config, eso=analysed, outer_loop=True)
     lt = loop_analysis(config, eso=analysed, coordinates="torque")
@@ -425,7 +536,7 @@ def _loop_section(data: _Data, config: Config, analysed: ESOGains, other: ESOGai
     }
 
 
-def _tracking_section(data: _Data, config: Config, analysed: ESOGains, other: ESOGains) -> None:
+def _tracking_section(data: ReportData, config: Config, analysed: ESOGains, other: ESOGains) -> None:
     kg = config.kinematic
     rows = []
     for v in (0.25, 0.5, 1.0):
@@ -496,30 +607,11 @@ def _tracking_section(data: _Data, config: Config, analysed: ESOGains, other: ES
     data.summary["kinematic_line_poles"] = kinematic_error_model(kg, 0.5).eigenvalues
 
 
-def build_report_data(
-    config: Config | None = None,
-    eso: str | ESOGains = "paper",
-    quick: bool = False,
-    simulate_square: bool = True,
-) -> _Data:
-    """Run all studies; returns the template context, the figures and the key numbers."""
-    config = config or default_config()
-    analysed = eso_choice(eso, config)
-    cfg = dataclasses.replace(config, eso=analysed)
-    rec = recommend_bandwidth(cfg, v_ref=0.5)
-    other = rec.gains if analysed == ESOGains.paper() else ESOGains.paper()
-    data = _Data()
-    data.context["config"] = config_to_dict(cfg)
-    data.context["analysed"] = {
-        "beta1": _fmt(analysed.beta1),
-        "beta2": _fmt(analysed.beta2),
-        "alpha": _fmt(analysed.alpha),
-        "delta": _fmt(analysed.delta),
-    }
-    data.context["other"] = {"beta1": _fmt(other.beta1), "beta2": _fmt(other.beta2)}
-    _tracking_section(data, cfg, analysed, other)
-    _loop_section(data, cfg, analysed, other)
-    _observer_section(data, cfg, analysed, other, quick, simulate_square, rec)
+_MARGIN_KEYS = ("gain_margin", "phase_margin_deg", "delay_margin_s", "Ms", "Mt", "bandwidth_rad_s")
+
+
+def _headline(data: ReportData, analysed: ESOGains) -> None:
+    """The verdict, the ESO gains and the velocity-loop margins at the top of the report."""
     verdict = data.summary["tracking_loop"]["analysed ESO"]["verdict"]
     vel = data.summary["loops"]["velocity_acceleration"]
     data.summary.update(
@@ -532,20 +624,7 @@ def build_report_data(
                 "alpha": analysed.alpha,
                 "delta": analysed.delta,
             },
-            "margins": {
-                ch: {
-                    k: d[k]
-                    for k in (
-                        "gain_margin",
-                        "phase_margin_deg",
-                        "delay_margin_s",
-                        "Ms",
-                        "Mt",
-                        "bandwidth_rad_s",
-                    )
-                }
-                for ch, d in vel["channels"].items()
-            },
+            "margins": {ch: {k: d[k] for k in _MARGIN_KEYS} for ch, d in vel["channels"].items()},
         }
     )
     tl = data.summary["tracking_loop"]["analysed ESO"]
@@ -566,12 +645,55 @@ def build_report_data(
             for ch, d in vel["channels"].items()
         ],
     }
+
+
+def build_report_data(
+    config: Config | None = None,
+    eso: str | ESOGains = "paper",
+    quick: bool = False,
+    simulate_square: bool = True,
+) -> ReportData:
+    """Run all studies of the report on one configuration.
+
+    Parameters
+    ----------
+    config : Config, optional
+        Configuration (default: the paper's parameters).
+    eso : {"paper", "recommended", "config"} or ESOGains
+        Observer gains analysed (see :func:`eso_choice`); the other of paper/recommended
+        is shown beside them.
+    quick : bool
+        Coarser sweeps and a 120 s square-wave run (tests, CI).
+    simulate_square : bool
+        Run the nonlinear simulations (square wave, residual oscillation, noise).
+
+    Returns
+    -------
+    ReportData
+        The template context, the figures and the key numbers.
+    """
+    config = config or default_config()
+    analysed = eso_choice(eso, config)
+    cfg = dataclasses.replace(config, eso=analysed)
+    rec = recommend_bandwidth(cfg, v_ref=0.5)
+    other = rec.gains if analysed == ESOGains.paper() else ESOGains.paper()
+    data = ReportData()
+    data.context["config"] = config_to_dict(cfg)
+    data.context["analysed"] = {
+        "beta1": _fmt(analysed.beta1),
+        "beta2": _fmt(analysed.beta2),
+        "alpha": _fmt(analysed.alpha),
+        "delta": _fmt(analysed.delta),
+    }
+    data.context["other"] = {"beta1": _fmt(other.beta1), "beta2": _fmt(other.beta2)}
+    _tracking_section(data, cfg, analysed, other)
+    _loop_section(data, cfg, analysed, other)
+    _observer_section(data, cfg, analysed, other, quick, simulate_square, rec)
+    _headline(data, analysed)
     return data
 
 
 def _render(context: dict[str, Any]) -> str:
-    import jinja2
-
     env = jinja2.Environment(
         loader=jinja2.PackageLoader("dmeda_ctrl.analysis", "templates"),
         autoescape=jinja2.select_autoescape(["html", "j2"]),
@@ -607,6 +729,11 @@ def write_report(
         Also write each figure as an SVG file.
     simulate_square : bool
         Run the nonlinear square-wave simulations (the time-domain column).
+
+    Returns
+    -------
+    ReportResult
+        The files written, the summary and the wall time.
     """
     t0 = time.perf_counter()
     out = Path(out_dir)

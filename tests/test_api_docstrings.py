@@ -24,7 +24,6 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.analysis.loops",
         "dmeda_ctrl.analysis.observer",
         "dmeda_ctrl.analysis.observer_sim",
-        "dmeda_ctrl.analysis.report",
         "dmeda_ctrl.analysis.stability",
         "dmeda_ctrl.bench.continuous",
         "dmeda_ctrl.bench.control",
