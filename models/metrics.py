@@ -309,9 +309,29 @@ def tracking_metrics(
         Inconsistent shapes, fewer than 1 sample, only one of z2/xt, negative windows.
     """
     t = _sample_times(t, settle_time)
-    n = t.size
-    st = _columns("states", states, n, 5)
-    rf = _columns("refs", refs, n, 5)
+    st = _columns("states", states, t.size, 5)
+    rf = _columns("refs", refs, t.size, 5)
+    if (z2 is None) != (xt is None):
+        raise AnalysisError("give both z2 and xt for the disturbance-estimation metrics")
+    v, w = st[:, PLANT_STATES.index("v")], st[:, PLANT_STATES.index("omega")]
+    est = (
+        {} if z2 is None or xt is None else _estimation_metrics(t, z2, xt, edges, edge_window, startup_window)
+    )
+    cmd = {} if commands is None else _command_metrics(commands, v, w)
+    return TrackingMetrics(
+        **_tracking_errors(t, st, rf, settle_time, lateral_tolerance),
+        settle_time=float(settle_time),
+        edge_window=float(edge_window),
+        startup_window=float(startup_window),
+        **est,
+        **cmd,
+    )
+
+
+def _tracking_errors(
+    t: np.ndarray, st: np.ndarray, rf: np.ndarray, settle_time: float, lateral_tolerance: float
+) -> dict[str, float]:
+    """The pose and velocity error metrics of :class:`TrackingMetrics`."""
     x, y, th, v, w = (st[:, PLANT_STATES.index(k)] for k in ("x", "y", "theta", "v", "omega"))
     xr, yr, thr, vr, wr = (
         rf[:, REFERENCE_LAYOUT.index(k)] for k in ("x_r", "y_r", "theta_r", "v_r", "omega_r")
@@ -320,14 +340,8 @@ def tracking_metrics(
     ex, ey, eth = frame_errors(x, y, th, xr, yr, thr)
     rel = t - t[0]
     steady = rel >= settle_time
-    itae = float(np.sum(0.5 * np.diff(t) * (rel[1:] * ep[1:] + rel[:-1] * ep[:-1]))) if n > 1 else 0.0
-    if (z2 is None) != (xt is None):
-        raise AnalysisError("give both z2 and xt for the disturbance-estimation metrics")
-    est = (
-        {} if z2 is None or xt is None else _estimation_metrics(t, z2, xt, edges, edge_window, startup_window)
-    )
-    cmd = {} if commands is None else _command_metrics(commands, v, w)
-    return TrackingMetrics(
+    itae = float(np.sum(0.5 * np.diff(t) * (rel[1:] * ep[1:] + rel[:-1] * ep[:-1]))) if t.size > 1 else 0.0
+    return dict(
         position_error_max=_max(ep),
         position_error_rms=_rms(ep),
         position_error_final=float(ep[-1]),
@@ -343,9 +357,4 @@ def tracking_metrics(
         angular_velocity_error_rms=_rms(w - wr),
         overshoot_percent=overshoot_percent(ey, lateral_tolerance),
         itae_position=itae,
-        settle_time=float(settle_time),
-        edge_window=float(edge_window),
-        startup_window=float(startup_window),
-        **est,
-        **cmd,
     )
