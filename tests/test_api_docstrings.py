@@ -32,8 +32,6 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.bench.experiments",
         "dmeda_ctrl.bench.figures",
         "dmeda_ctrl.bench.planning",
-        "dmeda_ctrl.bench.report",
-        "dmeda_ctrl.bench.results",
         "dmeda_ctrl.bench.runner",
         "dmeda_ctrl.bench.tuning",
         "dmeda_ctrl.cli",

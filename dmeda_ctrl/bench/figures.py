@@ -6,28 +6,27 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib.figure import Figure
+
+from dmeda_ctrl.models.plots import save_figure
 
 __all__ = ["fig8_figure", "fig9_figure", "fig10_figure", "fig11_figure"]
 
 _COLOURS = {"dme-da": "C0", "dme-da-paper-eso": "C5", "pso-ga-pid": "C1", "aco-nn": "C2", "ga-smc": "C3"}
 
 
-def _figure(width: float, height: float, ncols: int = 1, nrows: int = 1):
-    from matplotlib.figure import Figure
-
+def _figure(width: float, height: float, ncols: int = 1, nrows: int = 1) -> tuple[Figure, np.ndarray]:
     fig = Figure(figsize=(width, height))
     axes = fig.subplots(nrows, ncols, squeeze=False)
     return fig, axes
 
 
-def _save(fig, path: Path) -> None:
-    from dmeda_ctrl.models.plots import save_figure
-
+def _save(fig: Figure, path: Path) -> None:
     fig.tight_layout()
     save_figure(fig, path, dpi=100)
 
 
-def _series(runs: list[dict], scenario: str) -> dict[str, dict[str, np.ndarray]]:
+def _series(runs: list[dict[str, Any]], scenario: str) -> dict[str, dict[str, np.ndarray]]:
     out = {}
     for r in runs:
         if r["scenario"] == scenario and "series" in r:
@@ -35,8 +34,18 @@ def _series(runs: list[dict], scenario: str) -> dict[str, dict[str, np.ndarray]]
     return out
 
 
-def fig9_figure(runs: list[dict], path: Path, labels: dict[str, str]) -> None:
-    """Paths on the line and the circle, and the position error over time."""
+def fig9_figure(runs: list[dict[str, Any]], path: Path, labels: dict[str, str]) -> None:
+    """Fig. 9: paths on the line and the circle, and the position error over time.
+
+    Parameters
+    ----------
+    runs : list of dict
+        Control runs (``scenario``, ``controller`` and the sampled ``series``).
+    path : Path
+        Target PNG file.
+    labels : dict of str to str
+        Controller name -> legend label.
+    """
     fig, ax = _figure(13, 4.2, 3)
     for col, scenario in enumerate(("fig9_line", "fig9_circle")):
         data = _series(runs, scenario)
@@ -67,8 +76,18 @@ def fig9_figure(runs: list[dict], path: Path, labels: dict[str, str]) -> None:
     _save(fig, path)
 
 
-def fig10_figure(runs: list[dict], path: Path, labels: dict[str, str]) -> None:
-    """Disturbance estimates against the true x_t (v channel), and the estimation error."""
+def fig10_figure(runs: list[dict[str, Any]], path: Path, labels: dict[str, str]) -> None:
+    """Fig. 10: disturbance estimates against the true x_t (v channel), and the estimation error.
+
+    Parameters
+    ----------
+    runs : list of dict
+        Control runs (``scenario``, ``controller`` and the sampled ``series``).
+    path : Path
+        Target PNG file.
+    labels : dict of str to str
+        Controller name -> legend label.
+    """
     fig, ax = _figure(12, 6.5, 1, 2)
     data = _series(runs, "fig10_square")
     first = next(iter(data.values()), None)
@@ -96,8 +115,18 @@ def fig10_figure(runs: list[dict], path: Path, labels: dict[str, str]) -> None:
     _save(fig, path)
 
 
-def fig11_figure(runs: list[dict], path: Path, labels: dict[str, str]) -> None:
-    """Linear and angular velocity against the reference."""
+def fig11_figure(runs: list[dict[str, Any]], path: Path, labels: dict[str, str]) -> None:
+    """Fig. 11: linear and angular velocity against the reference.
+
+    Parameters
+    ----------
+    runs : list of dict
+        Control runs (``scenario``, ``controller`` and the sampled ``series``).
+    path : Path
+        Target PNG file.
+    labels : dict of str to str
+        Controller name -> legend label.
+    """
     fig, ax = _figure(12, 4.2, 2)
     data = _series(runs, "fig11_velocity")
     first = next(iter(data.values()), None)

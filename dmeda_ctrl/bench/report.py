@@ -21,6 +21,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+import jinja2
+
 from dmeda_ctrl.io import atomic_write_text, dumps_json
 
 from .results import ExperimentResult, Table, fmt
@@ -41,7 +43,20 @@ def _cell(v: Any) -> str:
 
 
 def csv_text(rows: list[dict[str, Any]], columns: list[str] | None = None) -> str:
-    """Rows as CSV text (exact float reprs, so equal numbers give equal files)."""
+    """Rows as CSV text (exact float reprs, so equal numbers give equal files).
+
+    Parameters
+    ----------
+    rows : list of dict
+        The rows.
+    columns : list of str, optional
+        Column order (default: the union of the rows' keys in first-seen order).
+
+    Returns
+    -------
+    str
+        CSV with a header line; ``None``/NaN cells are empty, lists and dicts JSON.
+    """
     if columns is None:
         columns = Table("", "", rows).columns
     buf = io.StringIO()
@@ -57,7 +72,17 @@ def _display(v: Any) -> str:
 
 
 def markdown_table(t: Table) -> str:
-    """GitHub-flavoured Markdown table of *t*."""
+    """GitHub-flavoured Markdown table of *t*.
+
+    Parameters
+    ----------
+    t : Table
+        The table.
+
+    Returns
+    -------
+    str
+    """
     cols = t.columns
     lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
     for r in t.rows:
@@ -97,8 +122,6 @@ def _markdown(results: list[ExperimentResult], settings: dict[str, Any], seconds
 
 
 def _html(results: list[ExperimentResult], settings: dict[str, Any], seconds: float, folder: Path) -> str:
-    import jinja2
-
     template_dir = Path(__file__).with_name("templates")
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(template_dir)), autoescape=True)
     view = []
@@ -131,7 +154,19 @@ def _html(results: list[ExperimentResult], settings: dict[str, Any], seconds: fl
 def write_report(
     folder: Path, results: list[ExperimentResult], settings: dict[str, Any], seconds: float
 ) -> None:
-    """Write every CSV, summary.md, index.html and results.json into *folder*."""
+    """Write every CSV, summary.md, index.html and results.json into *folder*.
+
+    Parameters
+    ----------
+    folder : Path
+        The output folder (exists; ``tables/`` and ``raw/`` are created in it).
+    results : list of ExperimentResult
+        The experiments, in report order.
+    settings : dict
+        The call's settings (shown in the reports, saved in ``results.json``).
+    seconds : float
+        Total wall time.
+    """
     (folder / "tables").mkdir(exist_ok=True)
     (folder / "raw").mkdir(exist_ok=True)
     for r in results:

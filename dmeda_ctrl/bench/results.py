@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.stats import wilcoxon
 
 __all__ = ["Table", "ExperimentResult", "BenchContext", "mean_std", "wilcoxon_p", "fmt", "fmt_pm"]
 
@@ -17,9 +18,20 @@ __all__ = ["Table", "ExperimentResult", "BenchContext", "mean_std", "wilcoxon_p"
 class Table:
     """One table: rows of dicts with the same keys.
 
-    ``timing=True`` marks tables of wall-clock / memory measurements: they are written to
-    ``*_timing.csv`` files, the only outputs that may differ between two runs with the
-    same seed.
+    Attributes
+    ----------
+    name : str
+        File stem of the table's CSV (``tables/<name>.csv``).
+    title : str
+        Heading in the reports.
+    rows : list of dict
+        The rows (column name -> value).
+    timing : bool
+        Marks tables of wall-clock / memory measurements: they are written to
+        ``*_timing.csv`` files, the only outputs that may differ between two runs with the
+        same seed.
+    note : str
+        A paragraph shown above the table.
     """
 
     name: str
@@ -41,7 +53,27 @@ class Table:
 
 @dataclass
 class ExperimentResult:
-    """What one experiment returns: tables, figure files (relative names), raw run rows, notes."""
+    """What one experiment returns.
+
+    Attributes
+    ----------
+    name : str
+        Experiment name (``"table1"``, ``"fig9"``...).
+    title : str
+        Heading in the reports.
+    tables : list of Table
+        Its tables.
+    figures : list of str
+        Figure files, relative to the output folder.
+    raw : list of dict
+        One row per simulation / optimiser / planner run (``raw/<name>_runs.csv``).
+    notes : list of str
+        Verdicts in plain words (which claims are or are not reproduced).
+    data : dict
+        Further machine-readable numbers (``results.json``).
+    seconds : float
+        Wall time of the experiment.
+    """
 
     name: str
     title: str
@@ -55,7 +87,23 @@ class ExperimentResult:
 
 @dataclass
 class BenchContext:
-    """Settings shared by the experiments of one ``dmeda bench`` call."""
+    """Settings shared by the experiments of one ``dmeda bench`` call.
+
+    Attributes
+    ----------
+    out : Path
+        Output folder.
+    quick : bool
+        Small budgets (tests, CI).
+    runs : int or None
+        ``--runs``: repeats of every stochastic experiment (None: each experiment's default).
+    seed : int
+        Master seed; each experiment derives its task seeds from it.
+    executor : Executor or None
+        Where the tasks run (serial, process pool, dask).
+    workers : int
+        Number of workers of the executor.
+    """
 
     out: Path
     quick: bool = False
@@ -65,7 +113,20 @@ class BenchContext:
     workers: int = 1
 
     def repeats(self, full: int = 20, quick: int = 2) -> int:
-        """Number of repeats: ``--runs`` if given, else *full* (or *quick* with --quick)."""
+        """Number of repeats of an experiment.
+
+        Parameters
+        ----------
+        full : int
+            Repeats of a full run (the paper's 20).
+        quick : int
+            Repeats with ``--quick``.
+
+        Returns
+        -------
+        int
+            ``--runs`` if given, else *full* (or *quick* with ``--quick``).
+        """
         if self.runs is not None:
             return int(self.runs)
         return quick if self.quick else full
@@ -77,7 +138,20 @@ def _finite(values: Sequence[Any]) -> np.ndarray:
 
 
 def mean_std(values: Sequence[Any]) -> tuple[float, float, int]:
-    """(mean, sample std, count) over the finite values (NaN, NaN, 0 if none)."""
+    """Mean and sample standard deviation over the finite values.
+
+    Parameters
+    ----------
+    values : sequence
+        Numbers; ``None`` and non-finite entries are ignored.
+
+    Returns
+    -------
+    mean, std : float
+        ``NaN`` when there is no finite value; ``std`` is 0 for a single value.
+    count : int
+        Number of finite values used.
+    """
     v = _finite(values)
     if v.size == 0:
         return math.nan, math.nan, 0
@@ -87,11 +161,16 @@ def mean_std(values: Sequence[Any]) -> tuple[float, float, int]:
 def wilcoxon_p(x: Sequence[Any], y: Sequence[Any]) -> float | None:
     """Two-sided Wilcoxon signed-rank p-value of paired samples *x* vs *y*.
 
-    Pairs with a non-finite member are dropped.  Returns 1.0 when every difference is 0,
-    None with fewer than 2 usable pairs.
-    """
-    from scipy.stats import wilcoxon
+    Parameters
+    ----------
+    x, y : sequence
+        Paired samples; pairs with a ``None`` or non-finite member are dropped.
 
+    Returns
+    -------
+    float or None
+        The p-value; 1.0 when every difference is 0, ``None`` with fewer than 2 usable pairs.
+    """
     a = np.array([np.nan if v is None else float(v) for v in x], dtype=float)
     b = np.array([np.nan if v is None else float(v) for v in y], dtype=float)
     ok = np.isfinite(a) & np.isfinite(b)
@@ -105,7 +184,21 @@ def wilcoxon_p(x: Sequence[Any], y: Sequence[Any]) -> float | None:
 
 
 def fmt(value: Any, digits: int = 3) -> str:
-    """Compact number formatting for the reports."""
+    """Compact number formatting for the reports.
+
+    Parameters
+    ----------
+    value : object
+        A number, bool, ``None`` or anything printable.
+    digits : int
+        Significant digits.
+
+    Returns
+    -------
+    str
+        ``"n/a"`` for ``None`` and non-finite numbers, ``"yes"``/``"no"`` for bools,
+        scientific notation below 1e-3 and from 1e5 on.
+    """
     if value is None:
         return "n/a"
     if isinstance(value, (bool, np.bool_)):
@@ -121,8 +214,23 @@ def fmt(value: Any, digits: int = 3) -> str:
     return str(value)
 
 
-def fmt_pm(mean: float, std: float, digits: int = 3) -> str:
-    """``mean ± std`` (n/a when not finite)."""
+def fmt_pm(mean: float | None, std: float, digits: int = 3) -> str:
+    """``mean ± std`` for the reports.
+
+    Parameters
+    ----------
+    mean : float or None
+        The mean.
+    std : float
+        The standard deviation (2 significant digits).
+    digits : int
+        Significant digits of the mean.
+
+    Returns
+    -------
+    str
+        ``"n/a"`` when the mean is ``None`` or not finite.
+    """
     if mean is None or not math.isfinite(mean):
         return "n/a"
     return f"{fmt(mean, digits)} ± {fmt(std, 2)}"
