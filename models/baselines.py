@@ -72,6 +72,7 @@ __all__ = [
     "SMC_PARAM_NAMES",
     "UNTUNED_GAINS",
     "TUNED_GAINS_PATH",
+    "TUNED_GAINS_FORMAT",
     "tuned_gains",
     "baseline_gains",
     "pid_controller",
@@ -162,7 +163,8 @@ NN_STATE_NAMES = _NN_STATES.names
 
 #: Stored tuning results (written by :mod:`dmeda_ctrl.bench.tuning`).
 TUNED_GAINS_PATH = Path(__file__).with_name("data") / "tuned_gains.json"
-_TUNED_FORMAT = "dmeda-tuned-gains"
+#: The ``format`` field of a tuned-gains file.
+TUNED_GAINS_FORMAT = "dmeda-tuned-gains"
 
 #: ``terms(xc, y, vc, k) -> (e, feedback, xc_dot, internal)``; ``d̂ = −internal``.
 _Terms = Callable[[Any, Any, Any, Any], tuple[Any, Any, Any, Any]]
@@ -199,8 +201,8 @@ def _load_tuned(path: str) -> dict[str, Any]:
         data = json.loads(text)
     except ValueError as exc:
         raise ModelError(f"tuned-gains file {path!r} is not valid JSON: {exc}") from exc
-    if not isinstance(data, dict) or data.get("format") != _TUNED_FORMAT:
-        raise ModelError(f"{path!r} is not a {_TUNED_FORMAT} file")
+    if not isinstance(data, dict) or data.get("format") != TUNED_GAINS_FORMAT:
+        raise ModelError(f"{path!r} is not a {TUNED_GAINS_FORMAT} file")
     controllers = data.get("controllers", {})
     if not isinstance(controllers, dict):
         raise ModelError(f"tuned-gains file {path!r}: 'controllers' must be an object")

@@ -33,7 +33,6 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.bench.figures",
         "dmeda_ctrl.bench.planning",
         "dmeda_ctrl.bench.runner",
-        "dmeda_ctrl.bench.tuning",
         "dmeda_ctrl.cli",
         "dmeda_ctrl.commands",
         "dmeda_ctrl.commands.bench",

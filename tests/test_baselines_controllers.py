@@ -149,3 +149,36 @@ def test_track_cli_scores_the_baselines_own_estimate(cli):
     data = json.loads(proc.stdout)
     assert {"eso_disturbance_estimate_error_max", "disturbance_estimate_error_max"} <= set(data)
     assert data["eso_disturbance_estimate_error_max"] != data["disturbance_estimate_error_max"]
+
+
+def test_tuning_script_never_replaces_a_foreign_file(tmp_path, capsys):
+    """``--out`` naming a file the script did not write: exit 2, one line, file untouched."""
+    from dmeda_ctrl.bench.tuning import main
+
+    foreign = tmp_path / "notes.json"
+    foreign.write_text('{"mine": true}\n')
+    assert main(["--out", str(foreign), "--budget", "1", "--controller", "ga-smc"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "is not a dmeda-tuned-gains file" in err
+    assert foreign.read_text() == '{"mine": true}\n'
+    garbage = tmp_path / "garbage.json"
+    garbage.write_text("{not json")
+    assert main(["--out", str(garbage), "--budget", "1"]) == 2
+    assert "exists and is not a tuned-gains file" in capsys.readouterr().err
+    assert garbage.read_text() == "{not json"
+
+
+def test_baseline_layouts_name_every_gain_and_state():
+    """The gain layouts name the models' parameters, their defaults are the untuned points,
+    and bad gain overrides are refused."""
+    from dmeda_ctrl.models.baselines import NN_PARAMETERS, PID_PARAMETERS, SMC_PARAMETERS
+
+    for name, lay in zip(BASELINE_NAMES, (PID_PARAMETERS, NN_PARAMETERS, SMC_PARAMETERS)):
+        assert dict(zip(lay.names, lay.defaults)) == UNTUNED_GAINS[name]
+        model = baseline_controller(name, gains=UNTUNED_GAINS[name])
+        assert model.param_names == lay.names
+        assert model.p0 == tuple(lay.defaults)
+    with pytest.raises(ModelError, match="unknown ga-smc gain"):
+        baseline_controller("ga-smc", gains={"smc_lambda": 1.0})
+    with pytest.raises(ModelError, match="gains must be finite"):
+        baseline_controller("pso-ga-pid", gains={"pid_kp_v": float("nan")})

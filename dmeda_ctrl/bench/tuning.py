@@ -1,8 +1,10 @@
-"""Offline, reproducible gain tuning of the baseline controllers (DESIGN.md §5).
+"""Offline, reproducible gain tuning of the paper's baseline controllers (PSO-GA-PID, ACO-NN, GA-SMC).
 
 Run ``python -m dmeda_ctrl.bench.tuning --out FILE [--budget N] [--seed S]`` to re-tune all
 three baselines and write the gains to FILE (atomically); the shipped gains are
-``models/data/tuned_gains.json`` of the source tree.
+``models/data/tuned_gains.json`` of the source tree.  The tuned gains are stored in the
+package, with this script, rather than re-tuned on every run.  An existing FILE is only
+replaced if it is a tuned-gains file (``--controller`` keeps its other records).
 
 Tuning cost (documented scenario, :class:`TuningScenario`)
     Two closed-loop runs on the plant with the paper's parameters and constant disturbance
@@ -34,6 +36,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,10 +44,11 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.config import Config, default_config
-from dmeda_ctrl.errors import ConfigError, SimulationError
-from dmeda_ctrl.io import atomic_write_text, to_jsonable
+from dmeda_ctrl.errors import ConfigError, DmedaError, SimulationError
+from dmeda_ctrl.io import atomic_write_text, read_text_file, to_jsonable
 from dmeda_ctrl.models.baselines import (
     BASELINE_NAMES,
+    TUNED_GAINS_FORMAT,
     UNTUNED_GAINS,
     baseline_controller,
     high_frequency_gain,
@@ -111,7 +115,29 @@ SEARCH_SPACES: dict[str, tuple[tuple[str, float, float, bool], ...]] = {
 
 @dataclass(frozen=True)
 class TuningScenario:
-    """The documented tuning scenario (module docstring)."""
+    """The documented tuning scenario (module docstring).
+
+    Parameters
+    ----------
+    duration : float
+        Length of each run [s].
+    dt : float
+        Fixed RK4 step [s].
+    line_offset : float
+        Initial lateral offset on the line [m].
+    step_amplitude : float
+        Acceleration step on the v channel [m/s²].
+    step_time : float
+        Time of the step [s].
+    weight_v : float
+        Weight of ``|v_c − v|`` in the ITAE integrand [s].
+    weight_omega : float
+        Weight of ``|ω_c − ω|`` [m·s/rad].
+    max_loop_gain : float
+        Velocity-loop bandwidth budget [1/s] (DME-DA's K_f).
+    references : tuple of str
+        The runs: ``"line"`` and/or ``"circle"``.
+    """
 
     duration: float = 10.0
     dt: float = 2e-3
@@ -135,7 +161,29 @@ class TuningScenario:
 
 @dataclass(frozen=True)
 class TuningRecord:
-    """Result of one tuning run (what goes into ``tuned_gains.json``)."""
+    """Result of one tuning run (what goes into ``tuned_gains.json``).
+
+    Attributes
+    ----------
+    controller, algorithm : str
+        Baseline and optimiser.
+    param_names : tuple of str
+        Gain names, the order of *untuned* and *tuned*.
+    untuned, tuned : tuple of float
+        Starting and tuned gains.
+    cost_untuned, cost_tuned : float
+        Their tuning costs.
+    seed, budget, evaluations : int
+        Optimiser seed, evaluation budget, evaluations spent.
+    seconds : float
+        Wall time.
+    date : str
+        UTC time stamp (ISO 8601).
+    scenario : dict
+        The :class:`TuningScenario` fields.
+    bounds : dict
+        ``name -> [lower, upper, "log"|"linear"]``.
+    """
 
     controller: str
     algorithm: str
@@ -150,11 +198,17 @@ class TuningRecord:
     seconds: float
     date: str
     scenario: dict[str, Any] = field(default_factory=dict)
-    bounds: dict[str, list] = field(default_factory=dict)
+    bounds: dict[str, list[Any]] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary."""
-        return to_jsonable(asdict(self))
+        """JSON-ready dictionary.
+
+        Returns
+        -------
+        dict
+        """
+        out: dict[str, Any] = to_jsonable(asdict(self))
+        return out
 
 
 class TuningProblem:
@@ -163,15 +217,16 @@ class TuningProblem:
     Parameters
     ----------
     controller : str
-        One of :data:`~.baselines.BASELINE_NAMES`.
+        One of :data:`~dmeda_ctrl.models.baselines.BASELINE_NAMES`.
     scenario : TuningScenario, optional
+        Default :class:`TuningScenario` ().
     config : Config, optional
+        Plant and nominal parameters (default: the paper's).
     """
 
     def __init__(
         self, controller: str, scenario: TuningScenario | None = None, config: Config | None = None
     ) -> None:
-
         if controller not in SEARCH_SPACES:
             raise ConfigError(f"unknown baseline {controller!r}; baselines: {', '.join(BASELINE_NAMES)}")
         self.controller = controller
@@ -205,19 +260,52 @@ class TuningProblem:
         return np.where(self._log, np.log10(self._hi), self._hi)
 
     def to_gains(self, u: np.ndarray) -> np.ndarray:
-        """Search coordinates -> gains."""
+        """Search coordinates -> gains.
+
+        Parameters
+        ----------
+        u : ndarray
+            Search coordinates (log10 of the log-scaled gains).
+
+        Returns
+        -------
+        ndarray
+            Gains in :attr:`param_names` order.
+        """
         u = np.asarray(u, dtype=float)
         return np.where(self._log, 10.0**u, u)
 
     def to_coordinates(self, gains: np.ndarray) -> np.ndarray:
-        """Gains -> search coordinates (clipped into the box)."""
+        """Gains -> search coordinates (clipped into the box).
+
+        Parameters
+        ----------
+        gains : ndarray
+            Gains in :attr:`param_names` order.
+
+        Returns
+        -------
+        ndarray
+        """
         g = np.clip(np.asarray(gains, dtype=float), self._lo, self._hi)
         return np.where(self._log, np.log10(g), g)
 
     # -- cost --------------------------------------------------------------------
     def run_cost(self, gains: np.ndarray, run: int) -> float:
-        """ITAE cost of scenario run *run* with *gains* (ordered as :attr:`param_names`)."""
+        """ITAE cost of one scenario run.
 
+        Parameters
+        ----------
+        gains : ndarray
+            Gains in :attr:`param_names` order.
+        run : int
+            Index into the scenario's references.
+
+        Returns
+        -------
+        float
+            ``∫ t (‖p − p_r‖ + w_v |v_c − v| + w_ω |ω_c − ω|) dt``, or :data:`DIVERGED_COST`.
+        """
         loop, sim, x0, idx = self._runs[run]
         p = np.array(loop.p0, dtype=float)
         p[idx] = gains
@@ -228,8 +316,8 @@ class TuningProblem:
             return DIVERGED_COST
         t = res.t - res.t[0]
         ep = res.position_error
-        ev = np.abs(res.commands[:, 0] - res.states[:, 3])
-        ew = np.abs(res.commands[:, 1] - res.states[:, 4])
+        ev = np.abs(res.commands[:, 0] - res.state("v"))
+        ew = np.abs(res.commands[:, 1] - res.state("omega"))
         integrand = t * (ep + sc.weight_v * ev + sc.weight_omega * ew)
         value = float(np.trapezoid(integrand, t))
         return value if math.isfinite(value) else DIVERGED_COST
@@ -239,6 +327,15 @@ class TuningProblem:
 
         Gains whose velocity-loop gain exceeds ``scenario.max_loop_gain`` are infeasible:
         they cost ``CONSTRAINT_COST`` plus the relative excess, without simulating.
+
+        Parameters
+        ----------
+        gains : ndarray
+            Gains in :attr:`param_names` order.
+
+        Returns
+        -------
+        float
         """
         gains = np.asarray(gains, dtype=float).ravel()
         hf = high_frequency_gain(self.controller, dict(zip(self.param_names, gains)))
@@ -248,7 +345,17 @@ class TuningProblem:
         return min(DIVERGED_COST, sum(self.run_cost(gains, i) for i in range(len(self._runs))))
 
     def cost_of_coordinates(self, u: np.ndarray) -> float:
-        """Cost at search coordinates *u* (what the optimisers minimise)."""
+        """Cost at search coordinates *u* (what the optimisers minimise).
+
+        Parameters
+        ----------
+        u : ndarray
+            Search coordinates.
+
+        Returns
+        -------
+        float
+        """
         return self.cost(self.to_gains(u))
 
 
@@ -276,19 +383,26 @@ def tune(
     Parameters
     ----------
     controller : str
+        One of :data:`~dmeda_ctrl.models.baselines.BASELINE_NAMES`.
     budget : int
         Cost evaluations (each = one simulation per scenario run).
     seed : int
         Seed of the optimiser's Generator.
     scenario : TuningScenario, optional
+        Default :class:`TuningScenario` ().
     config : Config, optional
+        Plant and nominal parameters.
     algorithm : str, optional
         Optimiser (default :data:`TUNING_ALGORITHMS`).
-    """
 
-    algorithm = algorithm or TUNING_ALGORITHMS[controller]
+    Returns
+    -------
+    TuningRecord
+        The better of the tuned and the starting gains, with both costs.
+    """
     start = time.perf_counter()
     prob = TuningProblem(controller, scenario, config)
+    algorithm = algorithm or TUNING_ALGORITHMS[controller]
     untuned = np.array([UNTUNED_GAINS[controller][n] for n in prob.param_names])
     cost0 = prob.cost(untuned)
     res = minimize(
@@ -327,9 +441,29 @@ def tune_all(
     seed: int = 0,
     out: str | Path | None = None,
     controllers: tuple[str, ...] = BASELINE_NAMES,
-    progress=None,
+    progress: Callable[[TuningRecord], None] | None = None,
 ) -> dict[str, Any]:
-    """Tune every baseline (baseline i of BASELINE_NAMES uses seed ``seed + i``) and write the JSON file to *out* (None: don't)."""
+    """Tune several baselines and (optionally) write the tuned-gains file.
+
+    Parameters
+    ----------
+    budget : int
+        Cost evaluations per baseline.
+    seed : int
+        Master seed: baseline ``i`` of :data:`~dmeda_ctrl.models.baselines.BASELINE_NAMES`
+        uses ``seed + i``.
+    out : path-like, optional
+        Where to write the JSON file (atomically); ``None``: do not write.
+    controllers : tuple of str
+        The baselines to tune.
+    progress : callable, optional
+        Called with each :class:`TuningRecord` as it is done.
+
+    Returns
+    -------
+    dict
+        The file's content (``format``, ``version``, ``generator``, ``controllers``).
+    """
     records = {}
     for name in controllers:
         rec = tune(name, budget=budget, seed=seed + BASELINE_NAMES.index(name))
@@ -337,7 +471,7 @@ def tune_all(
         if progress is not None:
             progress(rec)
     data = {
-        "format": "dmeda-tuned-gains",
+        "format": TUNED_GAINS_FORMAT,
         "version": 1,
         "generator": "python -m dmeda_ctrl.bench.tuning",
         "controllers": records,
@@ -347,8 +481,39 @@ def tune_all(
     return data
 
 
+def _existing_records(path: Path) -> dict[str, Any] | None:
+    """The records of an existing tuned-gains file (``None`` if there is no file).
+
+    Anything else at *path* is refused: the script never overwrites a file it did not write.
+    """
+    if not path.exists():
+        return None
+    text = read_text_file(path, "tuned-gains file")
+    try:
+        data = json.loads(text)
+    except ValueError as exc:
+        raise ConfigError(f"--out {str(path)!r} exists and is not a tuned-gains file ({exc})") from exc
+    if not isinstance(data, dict) or data.get("format") != TUNED_GAINS_FORMAT:
+        raise ConfigError(
+            f"--out {str(path)!r} exists and is not a {TUNED_GAINS_FORMAT} file; refusing to replace it"
+        )
+    records = data.get("controllers", {})
+    return dict(records) if isinstance(records, dict) else {}
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Command-line entry point (``python -m dmeda_ctrl.bench.tuning``)."""
+    """Command-line entry point (``python -m dmeda_ctrl.bench.tuning``).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit status: 0, or 2 for bad input (a one-line message on stderr).
+    """
     ap = argparse.ArgumentParser(prog="python -m dmeda_ctrl.bench.tuning", description=__doc__.split("\n")[0])
     ap.add_argument("--budget", type=int, default=300, help="cost evaluations per controller (default 300)")
     ap.add_argument("--seed", type=int, default=0, help="master seed (controller i uses seed + i)")
@@ -371,15 +536,15 @@ def main(argv: list[str] | None = None) -> int:
         )
 
     controllers = tuple(args.controller) if args.controller else BASELINE_NAMES
-    if args.controller and Path(args.out).is_file():
-        # keep the records of the controllers not re-tuned
-        old = json.loads(Path(args.out).read_text(encoding="utf-8")).get("controllers", {})
+    try:
+        old = _existing_records(Path(args.out))
         data = tune_all(args.budget, args.seed, None, controllers, report)
-        old.update(data["controllers"])
-        data["controllers"] = old
-        atomic_write_text(args.out, json.dumps(data, indent=2) + "\n")
-    else:
-        tune_all(args.budget, args.seed, args.out, controllers, report)
+    except DmedaError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2 if isinstance(exc, ValueError) else 1
+    if args.controller and old:  # keep the records of the controllers not re-tuned
+        data["controllers"] = {**old, **data["controllers"]}
+    atomic_write_text(args.out, json.dumps(data, indent=2) + "\n")
     return 0
 
 
