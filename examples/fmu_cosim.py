@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -17,15 +18,31 @@ from dmeda_ctrl.models.simulate import simulate
 __all__ = ["main"]
 
 
-def main(out_dir: str | Path, show: bool = False, duration: float = 5.0) -> dict:
-    """Co-simulate the circle reference on the plant FMU and compare with native simulation."""
+def main(out_dir: str | Path, show: bool = False, duration: float = 5.0) -> dict[str, Any]:
+    """Co-simulate the circle reference on the plant FMU and compare with native simulation.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        Folder for ``robot.fmu`` (created).
+    show : bool
+        Print the numbers.
+    duration : float
+        Simulated time [s].
+
+    Returns
+    -------
+    dict
+        ``fmu`` (its path), ``max_position_difference_m`` (co-simulation vs native RK4)
+        and the co-simulation's ``position_error_max``.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     fmu = export_plant_fmu(out / "robot.fmu").path
     loop = closed_loop(reference="circle")
     cosim = cosimulate(fmu, loop=loop, duration=duration, step=1e-3, coupling="stage")
     native = simulate(loop, duration=duration, dt=1e-3)
-    diff = float(np.max(np.abs(cosim.states[:, :2] - native.states[:, :2])))
+    diff = max(float(np.max(np.abs(cosim.state(k) - native.state(k)))) for k in ("x", "y"))
     numbers = {
         "fmu": str(fmu),
         "max_position_difference_m": diff,

@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from dmeda_ctrl.config import Config, ESOGains
 from dmeda_ctrl.models.closed_loop import closed_loop
+from dmeda_ctrl.models.plots import save_figure
 from dmeda_ctrl.models.reference import load_reference
 from dmeda_ctrl.models.simulate import simulate
 from dmeda_ctrl.planners import PlanningProblem, grid_map, planner, save_reference_json, trajectory_from_path
@@ -20,8 +22,24 @@ from dmeda_ctrl.planners.plot import plot_paths
 __all__ = ["main"]
 
 
-def main(out_dir: str | Path, show: bool = False, seed: int = 1) -> dict:
-    """Plan on a 20x20 grid, write ``reference.json``, track it with paper and recommended ESOs."""
+def main(out_dir: str | Path, show: bool = False, seed: int = 1) -> dict[str, Any]:
+    """Plan on a 20x20 grid, write ``reference.json``, track it with paper and recommended ESOs.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        Folder for ``paths.png``, ``reference.json`` and ``tracking_*.png`` (created).
+    show : bool
+        Show the figures interactively.
+    seed : int
+        Seed of the map and of the planner (one generator).
+
+    Returns
+    -------
+    dict
+        ``found``, ``length``, ``astar_length`` and, when a path was found, the maximum
+        position error of each ESO choice.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
@@ -35,7 +53,7 @@ def main(out_dir: str | Path, show: bool = False, seed: int = 1) -> dict:
     if not plan.found:  # the random map happened to disconnect the corners
         return numbers
     fig = plot_paths(grid, {"DE-MMACO": plan.path, "A*": best.path}, start=(0, 0), goal=(19, 19))
-    fig.savefig(out / "paths.png")
+    save_figure(fig, out / "paths.png")
     traj = trajectory_from_path(plan.path, cell_size=0.5, grid=grid)
     reference = load_reference(save_reference_json(traj, out / "reference.json"))
     for label, eso in (("paper", ESOGains.paper()), ("recommended", ESOGains())):
