@@ -148,13 +148,20 @@ class Registry(Generic[T]):
             raise ConfigError(f"{self.kind} name must not be empty")
         if not replace and (key in self._entries or key in self._aliases):
             raise ConfigError(f"{self.kind} {name!r} is already registered")
-        self._entries[key] = entry
-        self._help[key] = help
-        for alias in aliases:
-            akey = self._key(alias)
+        aliases = tuple(aliases)
+        akeys = [self._key(alias) for alias in aliases]
+        for alias, akey in zip(aliases, akeys):  # check every alias before changing anything
+            if not akey:
+                raise ConfigError(f"an alias of {self.kind} {name!r} is empty")
             if akey in self._entries and akey != key:
                 raise ConfigError(f"alias {alias!r} of {self.kind} {name!r} is itself a {self.kind}")
-            self._aliases[akey] = key
+            if not replace and self._aliases.get(akey, key) != key:
+                raise ConfigError(
+                    f"alias {alias!r} of {self.kind} {name!r} already names {self.kind} {self._aliases[akey]!r}"
+                )
+        self._entries[key] = entry
+        self._help[key] = help
+        self._aliases.update(dict.fromkeys(akeys, key))
         return entry
 
     def canonical(self, name: str) -> str:
