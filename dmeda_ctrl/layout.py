@@ -226,7 +226,7 @@ class Layout:
         try:
             return self._index[name]  # type: ignore[attr-defined, no-any-return]
         except KeyError:
-            raise self._unknown(name) from None
+            raise self._unknown(name) from None  # the KeyError is the same name, without the hint
 
     def slice(self, name: str) -> slice:
         """Slice of a group or of one signal.

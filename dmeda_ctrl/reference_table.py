@@ -99,6 +99,7 @@ def _as_series(key: str, values: Any) -> np.ndarray:
         try:
             out[i] = float(val)
         except (TypeError, ValueError):
+            # float()'s own message repeats the value; the cause adds nothing to this one
             raise ReferenceFileError(f"reference field {key!r}[{i}] is not a number: {val!r}") from None
         if not math.isfinite(out[i]):
             raise ReferenceFileError(f"reference field {key!r}[{i}] is not finite: {val!r}")
@@ -116,8 +117,8 @@ def _check_series(series: Mapping[str, np.ndarray]) -> None:
     if bad.size:
         i = int(bad[0]) + 1
         raise ReferenceFileError(
-            f"reference time 't' must be strictly increasing: t[{i}] = {series['t'][i]!r} "
-            f"<= t[{i - 1}] = {series['t'][i - 1]!r} (index {i})"
+            f"reference time 't' must be strictly increasing: t[{i}] = {float(series['t'][i])!r} "
+            f"<= t[{i - 1}] = {float(series['t'][i - 1])!r} (index {i})"
         )
 
 
