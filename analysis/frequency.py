@@ -19,6 +19,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.backends.backend_svg import FigureCanvasSVG
 from matplotlib.figure import Figure
+from numpy.typing import ArrayLike
 
 from dmeda_ctrl.errors import AnalysisError
 
@@ -123,7 +124,7 @@ def evaluate(sys: Any, omega: np.ndarray) -> np.ndarray:
     return np.asarray(sys(1j * w), dtype=complex).ravel()
 
 
-def frequency_response(sys: Any, omega: Sequence[float] | None = None) -> FrequencyResponse:
+def frequency_response(sys: Any, omega: ArrayLike | None = None) -> FrequencyResponse:
     """Evaluate a SISO python-control system on *omega*.
 
     Parameters
@@ -160,7 +161,7 @@ def _new(
 
 def bode_figure(
     systems: Mapping[str, Any],
-    omega: Sequence[float] | None = None,
+    omega: ArrayLike | None = None,
     title: str = "Bode diagram",
     margins: Mapping[str, Mapping[str, float]] | None = None,
 ) -> Figure:
@@ -216,7 +217,7 @@ def bode_figure(
 
 def nyquist_figure(
     systems: Mapping[str, Any],
-    omega: Sequence[float] | None = None,
+    omega: ArrayLike | None = None,
     title: str = "Nyquist diagram",
     radius: float = 4.0,
 ) -> Figure:
@@ -266,9 +267,9 @@ def nyquist_figure(
 
 
 def pole_map_figure(
-    groups: Mapping[str, Sequence[complex]],
+    groups: Mapping[str, ArrayLike],
     title: str = "Pole map",
-    zeros: Mapping[str, Sequence[complex]] | None = None,
+    zeros: Mapping[str, ArrayLike] | None = None,
 ) -> Figure:
     """Poles (×) and zeros (○) in the complex plane, real axis symmetric-log scaled.
 
@@ -312,7 +313,7 @@ def pole_map_figure(
 
 def sensitivity_figure(
     loops: Mapping[str, tuple[Any, Any]],
-    omega: Sequence[float] | None = None,
+    omega: ArrayLike | None = None,
     title: str = "Sensitivity S and complementary sensitivity T",
 ) -> Figure:
     """|S(jω)| and |T(jω)| for each channel, with the −3 dB and 0 dB guides.
@@ -349,8 +350,8 @@ def sensitivity_figure(
 
 
 def sweep_figure(
-    x: Sequence[float],
-    curves: Mapping[str, Mapping[str, Sequence[float]]],
+    x: ArrayLike,
+    curves: Mapping[str, Mapping[str, ArrayLike]],
     marks: Mapping[str, Mapping[str, float]] | None = None,
     xlabel: str = "ESO bandwidth ω_o [rad/s]",
     title: str = "Observer gain study",

@@ -371,7 +371,7 @@ def _sweep_section(
 ) -> None:
     """Linear sweep over the ESO bandwidth, nonlinear spot checks, figure and tables."""
     ws = np.geomspace(1.0, 300.0, 7 if study.quick else 16)
-    sw = observer_sweep(ws, square_wave=study.spec)
+    sw = observer_sweep(ws.tolist(), square_wave=study.spec)
     loop_zeta = [_loop_damping(config, ESOGains.from_bandwidth(float(w))) for w in ws]
     sim_ws = np.array([2.0, 5.0, 10.0, 20.0, 50.0, 100.0]) if not study.quick else np.zeros(0)
     sims = (

@@ -25,7 +25,7 @@ import math
 import re
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import casadi as ca
 import numpy as np
@@ -33,7 +33,10 @@ import numpy as np
 from .errors import ModelError
 from .options import require_finite
 
-__all__ = ["Signal", "Layout", "layout", "NAME_PATTERN"]
+__all__ = ["Signal", "Layout", "layout", "NAME_PATTERN", "SymT"]
+
+#: A CasADi symbolic expression type, SX or MX: a function taking one returns the same kind.
+SymT = TypeVar("SymT", ca.SX, ca.MX)
 
 #: Valid signal names: C/FMI identifiers (letters, digits, underscores, not starting with a digit).
 NAME_PATTERN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -359,7 +362,10 @@ class Layout:
         return vec
 
     def vector(
-        self, values: Mapping[str, float] | None = None, base: Sequence[float] | None = None, **named: float
+        self,
+        values: Mapping[str, float] | None = None,
+        base: Sequence[float] | np.ndarray | None = None,
+        **named: float,
     ) -> np.ndarray:
         """A float vector: *base* (default :attr:`defaults`) with named entries replaced.
 

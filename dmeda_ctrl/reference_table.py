@@ -250,7 +250,12 @@ class ReferenceTable:
             raise ReferenceFileError(f"{where}: field 'meta' must be an object")
         try:
             return cls(
-                *(data[k] for k in REQUIRED_KEYS),
+                t=data["t"],
+                x=data["x"],
+                y=data["y"],
+                theta=data["theta"],
+                v=data["v"],
+                omega=data["omega"],
                 dv=data.get("dv"),
                 domega=data.get("domega"),
                 meta=meta or {},

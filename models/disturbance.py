@@ -22,6 +22,7 @@ import difflib
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -126,7 +127,7 @@ class DisturbancePart:
         if self.kind == "square":
             require_positive("square-wave period", self.period)
 
-    def expr(self, t: ca.SX | ca.MX | float) -> ca.SX | ca.MX:
+    def expr(self, t: Any) -> Any:
         """Scalar CasADi expression of this term.
 
         Parameters
@@ -186,7 +187,7 @@ class DisturbanceProfile:
     parts: tuple[DisturbancePart, ...] = ()
     name: str = "zero"
 
-    def expr(self, t: ca.SX | ca.MX | float) -> ca.SX | ca.MX:
+    def expr(self, t: Any) -> Any:
         """``w(t)`` as a CasADi expression (5,).
 
         Parameters
@@ -199,7 +200,7 @@ class DisturbanceProfile:
         casadi expression (5,)
             MX when *t* is MX, else SX.
         """
-        terms = [ca.SX(0.0) if not isinstance(t, ca.MX) else ca.MX(0.0) for _ in _CHANNELS]
+        terms: list[Any] = [ca.SX(0.0) if not isinstance(t, ca.MX) else ca.MX(0.0) for _ in _CHANNELS]
         for part in self.parts:
             terms[part.channel] = terms[part.channel] + part.expr(t)
         return ca.vertcat(*terms)

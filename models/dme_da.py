@@ -17,6 +17,7 @@ import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.config import Config, default_config
+from dmeda_ctrl.layout import SymT
 
 from .eso import ESO_STATES
 from .velocity import (
@@ -32,14 +33,14 @@ DME_DA_PARAM_NAMES = ("kv", "komega")
 
 
 def dme_da_torque(
-    y: ca.SX | ca.MX,
-    vc: ca.SX | ca.MX,
-    dvc: ca.SX | ca.MX,
-    z2: ca.SX | ca.MX,
-    kf: ca.SX | ca.MX,
+    y: SymT,
+    vc: SymT,
+    dvc: SymT,
+    z2: SymT,
+    kf: SymT,
     mbar: np.ndarray,
     bbar: np.ndarray,
-) -> ca.SX | ca.MX:
+) -> SymT:
     """Torque ``τ = B̄⁻¹ M̄ (V̇_c + K_f (V_c − y) − z2)`` as a CasADi expression (2,).
 
     Parameters

@@ -33,13 +33,16 @@ differentiated as the identity (it is, except at the measure-zero cut).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, overload
 
 import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
 from dmeda_ctrl.config import KinematicGains
+from dmeda_ctrl.layout import SymT
 from dmeda_ctrl.reference_table import REFERENCE_LAYOUT
 
 __all__ = [
@@ -53,7 +56,15 @@ __all__ = [
 ]
 
 
-def wrap_angle(a: ca.SX | ca.MX | ca.DM | ArrayLike) -> ca.SX | ca.MX | ca.DM | np.ndarray:
+@overload
+def wrap_angle(a: ca.SX) -> ca.SX: ...
+@overload
+def wrap_angle(a: ca.MX) -> ca.MX: ...
+@overload
+def wrap_angle(a: ca.DM) -> ca.DM: ...
+@overload
+def wrap_angle(a: ArrayLike) -> np.ndarray: ...
+def wrap_angle(a: Any) -> Any:
     """Wrap angles onto (−π, π].
 
     Parameters
@@ -68,17 +79,14 @@ def wrap_angle(a: ca.SX | ca.MX | ca.DM | ArrayLike) -> ca.SX | ca.MX | ca.DM | 
         ``mod(a + π, 2π) − π`` with −π mapped to π (exact on the interval's ends).
     """
     if isinstance(a, (ca.SX, ca.MX, ca.DM)):
-        return ca.atan2(ca.sin(a), ca.cos(a))
+        sym: Any = a  # one of the three: CasADi's stubs do not type the union
+        return ca.atan2(ca.sin(sym), ca.cos(sym))
     arr = np.asarray(a, dtype=float)
     wrapped = np.mod(arr + np.pi, 2.0 * np.pi) - np.pi
     return np.where(wrapped == -np.pi, np.pi, wrapped)
 
 
-#: A gain: a number or a CasADi scalar (a closed-loop parameter symbol).
-Gain = float | ca.SX | ca.MX
-
-
-def tracking_errors(q: ca.SX | ca.MX, ref: ca.SX | ca.MX) -> ca.SX | ca.MX:
+def tracking_errors(q: SymT, ref: SymT) -> SymT:
     """Robot-frame tracking errors ``(e_x, e_y, e_θ)`` as a CasADi expression (3,).
 
     Parameters
@@ -99,7 +107,7 @@ def tracking_errors(q: ca.SX | ca.MX, ref: ca.SX | ca.MX) -> ca.SX | ca.MX:
     return ca.vertcat(c * dx + s * dy, -s * dx + c * dy, wrap_angle(r["theta_r"] - q[2]))
 
 
-def kinematic_law(q: ca.SX | ca.MX, ref: ca.SX | ca.MX, kx: Gain, ky: Gain, ktheta: Gain) -> ca.SX | ca.MX:
+def kinematic_law(q: SymT, ref: SymT, kx: float | SymT, ky: float | SymT, ktheta: float | SymT) -> SymT:
     """Kanayama command ``V_c = (v_c, ω_c)`` as a CasADi expression (2,).
 
     Parameters
@@ -126,18 +134,18 @@ def kinematic_law(q: ca.SX | ca.MX, ref: ca.SX | ca.MX, kx: Gain, ky: Gain, kthe
     return ca.vertcat(vc, wc)
 
 
-def reference_rate(ref: ca.SX | ca.MX | ca.DM) -> ca.SX | ca.MX | ca.DM:
+def reference_rate(ref: Any) -> Any:
     """``ṙef`` (7,) of a kinematically consistent reference (see the module notes).
 
     Parameters
     ----------
-    ref : casadi expression (7,)
+    ref : casadi.SX, casadi.MX or casadi.DM (7,)
         Reference vector (:data:`REFERENCE_LAYOUT`).
 
     Returns
     -------
     casadi expression (7,)
-        ``(v_r cos θ_r, v_r sin θ_r, ω_r, v̇_r, ω̇_r, 0, 0)``.
+        Of the same kind as *ref*: ``(v_r cos θ_r, v_r sin θ_r, ω_r, v̇_r, ω̇_r, 0, 0)``.
     """
     r = REFERENCE_LAYOUT.split(ref)
     th, vr, wr = r["theta_r"], r["v_r"], r["omega_r"]
@@ -146,13 +154,13 @@ def reference_rate(ref: ca.SX | ca.MX | ca.DM) -> ca.SX | ca.MX | ca.DM:
 
 
 def kinematic_rate(
-    q: ca.SX | ca.MX,
-    velocity: ca.SX | ca.MX,
-    ref: ca.SX | ca.MX,
-    kx: Gain,
-    ky: Gain,
-    ktheta: Gain,
-) -> ca.SX | ca.MX:
+    q: SymT,
+    velocity: SymT,
+    ref: SymT,
+    kx: float | SymT,
+    ky: float | SymT,
+    ktheta: float | SymT,
+) -> SymT:
     """Exact time derivative ``V̇_c`` (2,) of :func:`kinematic_law` along the motion.
 
     Parameters
@@ -197,7 +205,7 @@ class KinematicModel:
     errors: ca.Function
     gains: KinematicGains
 
-    def command(self, q: ArrayLike, ref: ArrayLike) -> np.ndarray:
+    def command(self, q: Sequence[float] | np.ndarray, ref: Sequence[float] | np.ndarray) -> np.ndarray:
         """Numeric command ``V_c``.
 
         Parameters
@@ -212,7 +220,8 @@ class KinematicModel:
         ndarray (2,)
             ``(v_c, ω_c)``.
         """
-        return np.asarray(self.f(q, ref), dtype=float).ravel()
+        out = self.f(np.asarray(q, dtype=float), np.asarray(ref, dtype=float))
+        return np.asarray(out, dtype=np.float64).ravel()
 
 
 def kinematic_model(gains: KinematicGains | None = None) -> KinematicModel:

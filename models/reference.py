@@ -201,8 +201,8 @@ class Reference:
                 )
             return dataclasses.replace(self.table, meta=meta)
         times = np.asarray(times, dtype=float).ravel()
-        vals = self.sample(times)
-        return ReferenceTable(times, *vals.T, meta=meta, name=self.name)
+        x, y, theta, v, omega, dv, domega = self.sample(times).T
+        return ReferenceTable(times, x, y, theta, v, omega, dv=dv, domega=domega, meta=meta, name=self.name)
 
 
 def _analytic(name: str, t: ca.SX, ref: list[Any], meta: dict[str, Any]) -> Reference:

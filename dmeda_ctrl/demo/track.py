@@ -10,8 +10,9 @@ from typing import Any
 
 from dmeda_ctrl.io import atomic_write_text, dumps_json
 from dmeda_ctrl.models.closed_loop import closed_loop
-from dmeda_ctrl.models.reference import circle_reference, load_reference
+from dmeda_ctrl.models.reference import circle_reference, reference_from_table
 from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.reference_table import ReferenceTable
 
 from .context import DemoContext
 
@@ -41,8 +42,9 @@ def track_stage(ctx: DemoContext) -> dict[str, Any]:
     out = Path(ctx.out)
     ref_file = (ctx.results.get("plan") or {}).get("reference")
     if ref_file:
-        reference = load_reference(out / ref_file)
-        duration = float(reference.duration) + 2.0
+        table = ReferenceTable.load(out / ref_file)
+        reference = reference_from_table(table)
+        duration = table.duration + 2.0
     else:
         reference = circle_reference()
         duration = _CIRCLE_SECONDS[0] if ctx.quick else _CIRCLE_SECONDS[1]
