@@ -75,9 +75,6 @@ __all__ = [
     "TUNED_GAINS_FORMAT",
     "tuned_gains",
     "baseline_gains",
-    "pid_controller",
-    "rbf_nn_controller",
-    "smc_controller",
     "baseline_controller",
     "pso_ga_pid_controller",
     "aco_nn_controller",
@@ -453,63 +450,6 @@ def baseline_controller(
         Unknown baseline, unknown gain name, non-finite gain.
     """
     return _feedback_model(_spec(name), config, gains)
-
-
-def pid_controller(
-    config: Config | None = None, gains: Mapping[str, float] | None = None
-) -> VelocityControllerModel:
-    """PID velocity controller (``"pso-ga-pid"``), see the module docstring.
-
-    Parameters
-    ----------
-    config : Config, optional
-        Nominal robot parameters.
-    gains : mapping, optional
-        Values for :data:`PID_PARAMETERS` (default: stored tuned gains, else untuned).
-
-    Returns
-    -------
-    VelocityControllerModel
-    """
-    return baseline_controller("pso-ga-pid", config, gains)
-
-
-def rbf_nn_controller(
-    config: Config | None = None, gains: Mapping[str, float] | None = None
-) -> VelocityControllerModel:
-    """Adaptive RBF-network compensator (``"aco-nn"``), see the module docstring.
-
-    Parameters
-    ----------
-    config : Config, optional
-        Nominal robot parameters.
-    gains : mapping, optional
-        Values for :data:`NN_PARAMETERS` (default: stored tuned gains, else untuned).
-
-    Returns
-    -------
-    VelocityControllerModel
-    """
-    return baseline_controller("aco-nn", config, gains)
-
-
-def smc_controller(
-    config: Config | None = None, gains: Mapping[str, float] | None = None
-) -> VelocityControllerModel:
-    """Boundary-layer sliding-mode velocity controller (``"ga-smc"``), see the module docstring.
-
-    Parameters
-    ----------
-    config : Config, optional
-        Nominal robot parameters.
-    gains : mapping, optional
-        Values for :data:`SMC_PARAMETERS` (default: stored tuned gains, else untuned).
-
-    Returns
-    -------
-    VelocityControllerModel
-    """
-    return baseline_controller("ga-smc", config, gains)
 
 
 def _registry_factory(name: str, label: str) -> Callable[[Config], VelocityControllerModel]:

@@ -26,6 +26,11 @@ def _save(fig: Figure, path: Path) -> None:
     save_figure(fig, path, dpi=100)
 
 
+def _style(controller: str, labels: dict[str, str]) -> dict[str, Any]:
+    """Line style of a controller: its colour and legend label."""
+    return {"color": _COLOURS.get(controller), "lw": 1, "label": labels.get(controller, controller)}
+
+
 def _series(runs: list[dict[str, Any]], scenario: str) -> dict[str, dict[str, np.ndarray]]:
     out = {}
     for r in runs:
@@ -54,15 +59,9 @@ def fig9_figure(runs: list[dict[str, Any]], path: Path, labels: dict[str, str]) 
         if first is not None:
             a.plot(first["x_r"], first["y_r"], "k--", lw=1.2, label="reference")
         for c, s in data.items():
-            a.plot(s["x"], s["y"], color=_COLOURS.get(c), lw=1, label=labels.get(c, c))
+            a.plot(s["x"], s["y"], **_style(c, labels))
             if scenario == "fig9_circle":
-                ax[0, 2].semilogy(
-                    s["t"],
-                    np.maximum(s["position_error"], 1e-6),
-                    color=_COLOURS.get(c),
-                    lw=1,
-                    label=labels.get(c, c),
-                )
+                ax[0, 2].semilogy(s["t"], np.maximum(s["position_error"], 1e-6), **_style(c, labels))
         a.set_title("(a) straight line, 0.5 m offset" if col == 0 else "(b) circle R = 2 m")
         a.set_xlabel("x [m]")
         a.set_ylabel("y [m]")
@@ -96,14 +95,8 @@ def fig10_figure(runs: list[dict[str, Any]], path: Path, labels: dict[str, str])
     for c, s in data.items():
         if "d_hat_v" not in s:
             continue
-        ax[0, 0].plot(s["t"], s["d_hat_v"], color=_COLOURS.get(c), lw=1, label=labels.get(c, c))
-        ax[1, 0].semilogy(
-            s["t"],
-            np.maximum(np.abs(s["d_hat_v"] - s["xt_v"]), 1e-6),
-            color=_COLOURS.get(c),
-            lw=1,
-            label=labels.get(c, c),
-        )
+        ax[0, 0].plot(s["t"], s["d_hat_v"], **_style(c, labels))
+        ax[1, 0].semilogy(s["t"], np.maximum(np.abs(s["d_hat_v"] - s["xt_v"]), 1e-6), **_style(c, labels))
     ax[1, 0].axhline(0.5, color="k", ls=":", lw=1, label="paper DME-DA bound 0.5")
     ax[0, 0].set_ylabel("disturbance on v [m/s²]")
     ax[0, 0].set_title("Fig. 10: square-wave disturbance estimation")
@@ -134,8 +127,8 @@ def fig11_figure(runs: list[dict[str, Any]], path: Path, labels: dict[str, str])
         ax[0, 0].plot(first["t"], first["v_r"], "k--", lw=1.2, label="reference")
         ax[0, 1].plot(first["t"], first["omega_r"], "k--", lw=1.2, label="reference")
     for c, s in data.items():
-        ax[0, 0].plot(s["t"], s["v"], color=_COLOURS.get(c), lw=1, label=labels.get(c, c))
-        ax[0, 1].plot(s["t"], s["omega"], color=_COLOURS.get(c), lw=1, label=labels.get(c, c))
+        ax[0, 0].plot(s["t"], s["v"], **_style(c, labels))
+        ax[0, 1].plot(s["t"], s["omega"], **_style(c, labels))
     ax[0, 0].set_title("(a) linear velocity")
     ax[0, 0].set_ylabel("v [m/s]")
     ax[0, 1].set_title("(b) angular velocity")
