@@ -31,13 +31,18 @@ def test_line_of_sight_follows_move_model():
 
 def test_shortcut_and_rasterize_never_lengthen_2d_paths():
     rng = np.random.default_rng(0)
+    solved = 0
     for k in range(10):
         blocked = rng.random((15, 15)) < 0.2
         blocked[0, 0] = blocked[-1, -1] = False
         g = grid_map(blocked)
-        res = planner("mmas", heuristic="local").solve(PlanningProblem(g, (0, 0), (14, 14)), seed=k)
+        problem = PlanningProblem(g, (0, 0), (14, 14))
+        res = planner("mmas", heuristic="local").solve(problem, seed=k)
+        # a map is skipped only when it is disconnected (A* decides), never because MMAS failed
+        assert res.found == planner("astar").solve(problem, seed=0).found, k
         if not res.found:
             continue
+        solved += 1
         idx = g.indices(res.path)
         way = shortcut(g, idx)
         cells = rasterize(g, way)
@@ -49,6 +54,7 @@ def test_shortcut_and_rasterize_never_lengthen_2d_paths():
         assert g.path_length(g.cells(cells)) == pytest.approx(
             sum(octile_distance(a, b) for a, b in zip(wc[:-1], wc[1:]))
         )
+    assert solved >= 8  # the property was checked on most of the maps (9 of 10 are connected)
 
 
 def test_trajectory_respects_limits_and_format(tmp_path):
