@@ -1,4 +1,5 @@
-"""Paper-reproduction benchmarks behind ``dmeda bench`` (DESIGN.md §8).
+"""Paper-reproduction benchmarks behind ``dmeda bench``: the paper's Table 1, Figs. 7-11 and
+Table 2, each with the paper's own number beside ours (see README, "Reproducing the paper").
 
 * :mod:`.experiments` — :data:`~.experiments.EXPERIMENTS` (table1, fig7 … fig11, table2, speed,
   planning, fmu) and :func:`~.experiments.run_bench` (runs them, writes the report folder
@@ -6,6 +7,7 @@
 * :mod:`.control`, :mod:`.planning` — the picklable task functions (one simulation / one
   planning repeat);
 * :mod:`.exp_control`, :mod:`.exp_planning` — experiments: tasks -> tables, figures, notes;
+* :mod:`.tuning` — the offline tuning script of the baseline controllers' gains;
 * :mod:`.runner` — seeds (``SeedSequence.spawn``) and executors (serial, process pool, dask);
 * :mod:`.results`, :mod:`.report`, :mod:`.figures` — containers/statistics, CSV/Markdown/HTML,
   figures named after the paper's;
