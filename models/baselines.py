@@ -91,16 +91,42 @@ BASELINE_NAMES = ("pso-ga-pid", "aco-nn", "ga-smc")
 #: The two velocity channels every baseline controls.
 CHANNELS = ("v", "omega")
 
+#: Units that differ between the channels: a gain whose unit is one of these keys gets the channel's.
+_CHANNEL_UNITS = {"speed": ("m/s", "rad/s"), "accel": ("m/s2", "rad/s2")}
+
+
+def _per_channel(prefix: str, gains: list[tuple[str, str, str, float]]) -> list[tuple[str, str, str, float]]:
+    """Signals ``<prefix>_<gain>_<channel>``, all gains of the v loop, then of the ω loop.
+
+    *gains* are ``(gain, unit, description, default)``; a unit naming an entry of
+    :data:`_CHANNEL_UNITS` becomes that channel's unit.
+    """
+    out = []
+    for i, ch in enumerate(CHANNELS):
+        for gain, unit, what, default in gains:
+            out.append(
+                (
+                    f"{prefix}_{gain}_{ch}",
+                    _CHANNEL_UNITS.get(unit, (unit, unit))[i],
+                    f"{what}, {ch} loop",
+                    default,
+                )
+            )
+    return out
+
+
 #: PID gains; the defaults are the untuned, textbook starting points of the tuner.
 PID_PARAMETERS = layout(
     "pid",
     [
-        ("pid_kp_v", "1/s", "proportional gain, v loop", 10.0),
-        ("pid_ki_v", "1/s2", "integral gain, v loop", 5.0),
-        ("pid_kd_v", "", "derivative gain, v loop", 0.1),
-        ("pid_kp_omega", "1/s", "proportional gain, omega loop", 10.0),
-        ("pid_ki_omega", "1/s2", "integral gain, omega loop", 5.0),
-        ("pid_kd_omega", "", "derivative gain, omega loop", 0.1),
+        *_per_channel(
+            "pid",
+            [
+                ("kp", "1/s", "proportional gain", 10.0),
+                ("ki", "1/s2", "integral gain", 5.0),
+                ("kd", "", "derivative gain", 0.1),
+            ],
+        ),
         ("pid_n", "1/s", "derivative filter corner N", 50.0),
         ("pid_windup", "", "anti-windup limit of |K_i xi| (m/s2 on v, rad/s2 on omega)", 50.0),
     ],
@@ -109,10 +135,8 @@ PID_PARAMETERS = layout(
 NN_PARAMETERS = layout(
     "nn",
     [
-        ("nn_k_v", "1/s", "proportional gain, v loop", 10.0),
-        ("nn_k_omega", "1/s", "proportional gain, omega loop", 10.0),
-        ("nn_gamma_v", "", "adaptation gain Gamma, v network", 10.0),
-        ("nn_gamma_omega", "", "adaptation gain Gamma, omega network", 10.0),
+        *_per_channel("nn", [("k", "1/s", "proportional gain", 10.0)]),
+        *_per_channel("nn", [("gamma", "", "adaptation gain Gamma", 10.0)]),
         ("nn_sigma", "1/s", "sigma-modification leakage", 0.01),
         ("nn_width", "", "Gaussian width in normalised units", 1.0),
     ],
@@ -120,16 +144,15 @@ NN_PARAMETERS = layout(
 #: Sliding-mode gains (defaults: untuned starting points).
 SMC_PARAMETERS = layout(
     "smc",
-    [
-        ("smc_lambda_v", "1/s", "integral-surface slope lambda, v loop", 5.0),
-        ("smc_k_v", "m/s2", "switching gain K, v loop", 2.0),
-        ("smc_phi_v", "m/s", "boundary-layer width Phi, v loop", 0.5),
-        ("smc_eta_v", "1/s", "linear reaching gain eta, v loop", 5.0),
-        ("smc_lambda_omega", "1/s", "integral-surface slope lambda, omega loop", 5.0),
-        ("smc_k_omega", "rad/s2", "switching gain K, omega loop", 2.0),
-        ("smc_phi_omega", "rad/s", "boundary-layer width Phi, omega loop", 0.5),
-        ("smc_eta_omega", "1/s", "linear reaching gain eta, omega loop", 5.0),
-    ],
+    _per_channel(
+        "smc",
+        [
+            ("lambda", "1/s", "integral-surface slope lambda", 5.0),
+            ("k", "accel", "switching gain K", 2.0),
+            ("phi", "speed", "boundary-layer width Phi", 0.5),
+            ("eta", "1/s", "linear reaching gain eta", 5.0),
+        ],
+    ),
 )
 PID_PARAM_NAMES = PID_PARAMETERS.names
 NN_PARAM_NAMES = NN_PARAMETERS.names
