@@ -104,7 +104,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "available_velocity_controllers",
         "nominal_input_matrix",
     ),
-    "dme_da": ("DME_DA_PARAM_NAMES", "dme_da_controller", "dme_da_torque"),
+    "dme_da": ("DME_DA_PARAMETERS", "DME_DA_PARAM_NAMES", "dme_da_controller", "dme_da_torque"),
     "closed_loop": (
         "ClosedLoopOptions",
         "ClosedLoop",

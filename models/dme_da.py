@@ -16,8 +16,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from dmeda_ctrl.config import Config, default_config
-from dmeda_ctrl.layout import SymT
+from dmeda_ctrl.config import Config, DynamicGains, default_config
+from dmeda_ctrl.layout import SymT, layout
 
 from .eso import ESO_STATES
 from .velocity import (
@@ -26,10 +26,17 @@ from .velocity import (
     velocity_controller_model,
 )
 
-__all__ = ["DME_DA_PARAM_NAMES", "dme_da_controller", "dme_da_torque"]
+__all__ = ["DME_DA_PARAMETERS", "DME_DA_PARAM_NAMES", "dme_da_controller", "dme_da_torque"]
 
-#: Tunable parameters of the DME-DA velocity controller.
-DME_DA_PARAM_NAMES = ("kv", "komega")
+#: Tunable parameters of the DME-DA velocity controller: the diagonal of ``K_f``.
+DME_DA_PARAMETERS = layout(
+    "dme_da",
+    [
+        ("kv", "1/s", "velocity-loop gain K_f on v", DynamicGains().kv),
+        ("komega", "1/s", "velocity-loop gain K_f on omega", DynamicGains().komega),
+    ],
+)
+DME_DA_PARAM_NAMES = DME_DA_PARAMETERS.names
 
 
 def dme_da_torque(
@@ -88,7 +95,7 @@ def dme_da_controller(config: Config | None = None, compensate: bool = True) -> 
         "dme-da" if compensate else "dme-da-no-eso",
         build,
         param_names=DME_DA_PARAM_NAMES,
-        p0=(config.dynamic.kv, config.dynamic.komega),
+        p0=tuple(DME_DA_PARAMETERS.vector(kv=config.dynamic.kv, komega=config.dynamic.komega)),
         uses_eso=compensate,
         meta={"law": "tau = B^-1 M (dVc + Kf (Vc - V) - z2)"},
     )
