@@ -25,9 +25,8 @@ import math
 import re
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
-import casadi as ca
 import numpy as np
 
 from .errors import ModelError
@@ -35,8 +34,13 @@ from .options import require_finite
 
 __all__ = ["Signal", "Layout", "layout", "NAME_PATTERN", "SymT"]
 
-#: A CasADi symbolic expression type, SX or MX: a function taking one returns the same kind.
-SymT = TypeVar("SymT", ca.SX, ca.MX)
+if TYPE_CHECKING:
+    import casadi as ca
+
+    #: A CasADi symbolic expression type, SX or MX: a function taking one returns the same kind.
+    SymT = TypeVar("SymT", ca.SX, ca.MX)
+else:  # the core stays importable without loading CasADi (``import dmeda_ctrl`` is the CLI's start-up)
+    SymT = TypeVar("SymT")
 
 #: Valid signal names: C/FMI identifiers (letters, digits, underscores, not starting with a digit).
 NAME_PATTERN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -297,7 +301,11 @@ class Layout:
         -------
         casadi.SX or casadi.MX
         """
-        return (kind or ca.SX).sym(name or self.name, self.size)
+        if kind is None:
+            import casadi  # deferred: the only use of CasADi in the core, see SymT above
+
+            kind = casadi.SX
+        return kind.sym(name or self.name, self.size)
 
     def split(self, vec: Any) -> dict[str, Any]:
         """Entries of *vec* by signal name (works on CasADi expressions and arrays).

@@ -5,7 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dmeda_ctrl.errors import ModelError
@@ -23,6 +23,7 @@ def _parts(draw):
     return {f"G{i}": names[a:b] for i, (a, b) in enumerate(zip(bounds, bounds[1:]))}
 
 
+@settings(deadline=None)  # timing is not what is tested (shared, loaded machines)
 @given(_parts())
 def test_concat_groups_slice_back_to_their_parts(parts):
     lays = {g: layout(g.lower(), names) for g, names in parts.items()}
@@ -39,6 +40,7 @@ def test_concat_groups_slice_back_to_their_parts(parts):
     assert np.array_equal(whole.vector(whole.as_dict(vec)), vec)
 
 
+@settings(deadline=None)  # timing is not what is tested (shared, loaded machines)
 @given(st.lists(_IDENT, min_size=1, max_size=8, unique=True), st.data())
 def test_vector_replaces_named_entries_of_the_defaults(names, data):
     values = data.draw(st.lists(st.floats(-1e6, 1e6), min_size=len(names), max_size=len(names)))

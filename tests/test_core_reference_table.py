@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dmeda_ctrl.errors import ReferenceFileError
@@ -19,6 +19,7 @@ def _table(n: int = 5, **kw) -> ReferenceTable:
     return ReferenceTable(t, 0.5 * t, 0 * t, 0 * t, 0.5 + 0 * t, 0 * t, **kw)
 
 
+@settings(deadline=None)  # timing is not what is tested (shared, loaded machines)
 @given(
     st.lists(st.floats(0.01, 10.0), min_size=1, max_size=30),
     st.floats(-100.0, 100.0),

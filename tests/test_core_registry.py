@@ -9,7 +9,7 @@ import os.path
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dmeda_ctrl.errors import ConfigError, ModelError
@@ -20,6 +20,7 @@ _WORDS = st.lists(st.sampled_from("abcxyz"), min_size=1, max_size=6).map("".join
 _NAMES = st.lists(_WORDS, min_size=1, max_size=3).map("-".join)
 
 
+@settings(deadline=None)  # timing is not what is tested (shared, loaded machines)
 @given(_NAMES)
 def test_normalise_is_idempotent_and_reads_every_spelling(name):
     spellings = (name, name.upper(), name.replace("-", "_"), " " + name.replace("-", " ") + " ")
@@ -27,6 +28,7 @@ def test_normalise_is_idempotent_and_reads_every_spelling(name):
     assert normalise(normalise(name)) == normalise(name)
 
 
+@settings(deadline=None)  # timing is not what is tested (shared, loaded machines)
 @given(st.lists(_NAMES, min_size=1, max_size=6, unique=True))
 def test_registered_entries_come_back_under_any_spelling(names):
     reg: Registry[int] = Registry("thing")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dmeda_ctrl.errors import ConfigError
@@ -14,6 +14,7 @@ from dmeda_ctrl.termination import Termination, termination
 _LIMIT = st.none() | st.integers(1, 50)
 
 
+@settings(deadline=None)  # timing is not what is tested (shared, loaded machines)
 @given(
     st.tuples(_LIMIT, _LIMIT, st.none() | st.floats(-10, 10), _LIMIT, st.none() | st.floats(0, 100)),
     st.tuples(

@@ -1,0 +1,49 @@
+"""dmeda_ctrl._lazy: packages export their submodules' names lazily — and every name resolves."""
+
+from __future__ import annotations
+
+import importlib
+import subprocess
+import sys
+
+import pytest
+
+from dmeda_ctrl._lazy import lazy_exports
+
+LAZY_PACKAGES = (
+    "dmeda_ctrl.models",
+    "dmeda_ctrl.planners",
+    "dmeda_ctrl.analysis",
+    "dmeda_ctrl.fmu",
+    "dmeda_ctrl.bench",
+)
+
+
+@pytest.mark.parametrize("package", LAZY_PACKAGES)
+def test_every_exported_name_resolves_to_its_submodules_object(package):
+    """A stale entry (a name a submodule no longer defines) fails here, not in a user's code."""
+    pkg = importlib.import_module(package)
+    assert pkg.__all__ == sorted(pkg.__all__) and set(pkg.__all__) <= set(dir(pkg))
+    for name in pkg.__all__:
+        value = getattr(pkg, name)  # AttributeError for a stale entry
+        assert value is not None, name
+
+
+def test_import_stays_cheap():
+    """Importing the packages loads neither CasADi nor matplotlib; the first use does."""
+    code = (
+        "import sys; import dmeda_ctrl.models, dmeda_ctrl.planners, dmeda_ctrl.analysis;"
+        "print(sorted(m for m in ('casadi', 'matplotlib', 'control') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_lazy_exports_unknown_names_and_caching():
+    all_, getattr_, dir_ = lazy_exports("json", {"JSONDecoder": "decoder"})
+    assert all_ == ["JSONDecoder"] and "JSONDecoder" in dir_()
+    import json.decoder
+
+    assert getattr_("JSONDecoder") is json.decoder.JSONDecoder
+    with pytest.raises(AttributeError, match="module 'json' has no attribute 'nope'"):
+        getattr_("nope")
