@@ -102,12 +102,13 @@ def test_validate_reports_problems_with_exit_1(cli, tmp_path):
         for info in zin.infolist():
             data = zin.read(info.filename)
             if info.filename == "modelDescription.xml":
-                data = data.replace(b'<Real start="20.0"/>', b'<Real start="20.0" unit="kg"/>')
+                # an undeclared unit (the exported FMU declares every unit it uses)
+                data = data.replace(b'<Real unit="kg" start="20.0"/>', b'<Real unit="lb" start="20.0"/>')
             zout.writestr(info.filename, data)
     proc = cli("fmu", "validate", str(bad), "--json")
     assert proc.returncode == 1
     info = json.loads(proc.stdout)
-    assert not info["valid"] and any("kg" in p for p in info["problems"])
+    assert not info["valid"] and any('"lb"' in p for p in info["problems"])
 
 
 def test_demo_stage_quick(tmp_path):

@@ -37,7 +37,13 @@ def test_plant_fmu_variables_and_defaults(fmi):
         assert var[name].initial == "exact" and float(var[name].start) == 0.0
     for name in ("tau_r", "tau_l", "force_x", "force_y", "force_theta", "accel_v", "accel_omega"):
         assert var[name].causality == "input" and float(var[name].start) == 0.0
-    assert all(v.unit is None for v in md.modelVariables)
+    from dmeda_ctrl.models.plant import PLANT_DISTURBANCES, PLANT_INPUTS, PLANT_PARAMETERS, PLANT_STATES
+
+    for lay in (PLANT_STATES, PLANT_INPUTS, PLANT_DISTURBANCES, PLANT_PARAMETERS):
+        for sig in lay:
+            assert var[sig.name].unit == (sig.unit or None), sig.name
+            assert var[sig.name].description == sig.description
+    assert {u.name for u in md.unitDefinitions} >= {"m", "rad", "m/s", "rad/s", "N.m", "kg", "kg.m2"}
     if fmi == 3:
         assert md.fmiVersion == "3.0" and md.modelExchange is not None and md.coSimulation is None
         assert [d.variable.name for d in md.derivatives] == [f"der({n})" for n in STATES]
@@ -137,8 +143,8 @@ def test_plant_cs_matches_rk4_at_same_step_and_cvodes_to_h4():
 
     from dmeda_ctrl.fmu.build import rk4_step_function
     from dmeda_ctrl.fmu.compare import plant_solution, rk4_fixed
+    from dmeda_ctrl.fmu.robot import plant_spec
     from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
-    from dmeda_ctrl.fmu.spec import plant_spec
 
     spec = plant_spec()
     step = rk4_step_function(spec)
@@ -167,8 +173,8 @@ def test_cs_internal_substeps_split_the_communication_step():
     """A 10 ms communication step runs ten 1 ms RK4 steps inside the FMU."""
     from dmeda_ctrl.fmu.build import rk4_step_function
     from dmeda_ctrl.fmu.compare import rk4_fixed
+    from dmeda_ctrl.fmu.robot import plant_spec
     from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
-    from dmeda_ctrl.fmu.spec import plant_spec
 
     res = simulate_with_fmpy(
         cache.plant_fmu(2), duration=1.0, step=1e-2, start_values={"tau_r": 1.0, "tau_l": 0.9, "v": 0.5}

@@ -1,10 +1,13 @@
 """Generate, compile and pack FMUs from a :class:`~dmeda_ctrl.fmu.spec.ModelSpec`.
 
-CasADi generates C code for ``dmeda_eval(t, x, u, p) -> (xdot, y)`` and for one explicit
-RK4 step ``dmeda_step(t, x, u, p, h) -> x_next``; the FMI wrappers in ``c/`` (FMI 3.0
-Model Exchange, FMI 2.0 Co-Simulation) are compiled with them into one shared library
-against the FMI headers shipped with FMPy. The archive is written atomically and checked
-with ``fmpy.validation.validate_fmu``.
+CasADi generates C code for ``dmeda_eval(t, x, u, p) -> (xdot, y)``, for one explicit RK4
+step ``dmeda_step(t, x, u, p, h) -> x_next`` (the toolbox's one RK4,
+:func:`dmeda_ctrl.models.integrators.rk4_expr`) and for the forward-mode directional
+derivative ``dmeda_fwd(t, x, u, p, dx, du, dp) -> (dxdot, dy)``; the FMI wrapper in ``c/``
+(``fmi3.c`` or ``fmi2.c``, Model Exchange and Co-Simulation, the exported interface
+enabled by a macro) is compiled with them into one shared library against the FMI
+headers shipped with FMPy.  The archive is written atomically and checked with
+``fmpy.validation.validate_fmu``; it carries its C sources under ``sources/``.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 
@@ -23,7 +27,14 @@ from dmeda_ctrl.errors import FMUError, FMUInputError
 from dmeda_ctrl.io import atomic_path
 from dmeda_ctrl.models.integrators import rk4_expr
 
-from .description import MAIN_SOURCE, build_description_xml, instantiation_token, model_description_xml
+from .description import (
+    INTERFACES,
+    MAIN_SOURCE,
+    build_description_xml,
+    instantiation_token,
+    interface_name,
+    model_description_xml,
+)
 from .spec import ModelSpec
 
 __all__ = [
@@ -32,6 +43,13 @@ __all__ = [
     "fmi_header_dir",
     "find_compiler",
     "platform_folder",
+    "model_functions",
+    "rk4_step_function",
+    "fmi_version",
+    "interface_of",
+    "generate_sources",
+    "compile_library",
+    "validate_file",
     "DEFAULT_FIXED_STEP",
 ]
 
@@ -39,12 +57,33 @@ __all__ = [
 DEFAULT_FIXED_STEP = 1e-3
 
 _C_DIR = Path(__file__).with_name("c")
-_WRAPPERS = MAIN_SOURCE
 
 
 @dataclass(frozen=True)
 class ExportResult:
-    """Outcome of an export: where the FMU is and what it contains."""
+    """Outcome of an export: where the FMU is and what it contains.
+
+    Parameters
+    ----------
+    path : Path
+        The written ``.fmu``.
+    fmi : {2, 3}
+        FMI major version.
+    kind : str
+        What was exported (``"plant"``, ``"closed-loop"``, ``"controller"``, ``"model"``).
+    identifier : str
+        Model identifier.
+    token : str
+        Instantiation token / GUID.
+    fixed_step : float
+        Internal RK4 step of a CS FMU (default experiment step of an ME FMU) [s].
+    variables : tuple of str
+        Variable names (states, inputs, parameters, outputs).
+    problems : tuple of str
+        ``validate_fmu`` problems (empty: the export succeeded).
+    interface : {"me", "cs"}
+        Model Exchange or Co-Simulation.
+    """
 
     path: Path
     fmi: int
@@ -54,14 +93,21 @@ class ExportResult:
     fixed_step: float
     variables: tuple[str, ...]
     problems: tuple[str, ...]
+    interface: str = "me"
 
-    def to_dict(self) -> dict:
-        """Plain-dict form (for JSON)."""
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-dict form (for JSON).
+
+        Returns
+        -------
+        dict
+        """
         return {
             "path": str(self.path),
             "fmi": self.fmi,
+            "fmi_version": f"{self.fmi}.0",
             "kind": self.kind,
-            "interface": "ModelExchange" if self.fmi == 3 else "CoSimulation",
+            "interface": interface_name(self.interface),
             "identifier": self.identifier,
             "token": self.token,
             "fixed_step": self.fixed_step,
@@ -71,7 +117,12 @@ class ExportResult:
 
 
 def fmi_header_dir() -> Path:
-    """Folder with ``fmi2Functions.h`` / ``fmi3Functions.h`` (FMPy's ``c-code``)."""
+    """Folder with ``fmi2Functions.h`` / ``fmi3Functions.h`` (FMPy's ``c-code``).
+
+    Returns
+    -------
+    Path
+    """
     import fmpy
 
     folder = Path(fmpy.__file__).with_name("c-code")
@@ -81,48 +132,145 @@ def fmi_header_dir() -> Path:
 
 
 def find_compiler() -> str:
-    """The C compiler to use: ``$CC``, else ``gcc``, else ``cc``."""
+    """The C compiler to use: ``$CC``, else ``gcc``, else ``cc``.
+
+    Returns
+    -------
+    str
+        Full path of the compiler.
+    """
     for name in (os.environ.get("CC"), "gcc", "cc"):
-        if name and shutil.which(name):
-            return shutil.which(name)
+        found = shutil.which(name) if name else None
+        if found:
+            return found
     raise FMUError("no C compiler found (set CC or install gcc) - needed to build FMU binaries")
 
 
 def platform_folder(fmi: int) -> str:
-    """Binary folder name of this platform for FMI *fmi* (e.g. linux64, x86_64-linux)."""
+    """Binary folder name of this platform for FMI *fmi* (e.g. linux64, x86_64-linux).
+
+    Parameters
+    ----------
+    fmi : {2, 3}
+
+    Returns
+    -------
+    str
+    """
     import fmpy
 
-    return fmpy.platform if fmi == 2 else fmpy.platform_tuple
+    return str(fmpy.platform if fmi == 2 else fmpy.platform_tuple)
 
 
-def _functions(spec: ModelSpec) -> tuple[ca.Function, ca.Function]:
-    f = spec.function
+def fmi_version(fmi: Any) -> int:
+    """Normalise an FMI version (``"3.0"``, ``"3"``, ``3``, ``"2.0"``, ``2``) to 3 or 2.
+
+    Parameters
+    ----------
+    fmi : str or int
+        The version as given.
+
+    Returns
+    -------
+    int
+    """
+    text = str(fmi).strip()
+    for major in (3, 2):
+        if text in (str(major), f"{major}.0"):
+            return major
+    raise FMUInputError(f"fmi must be 3 or 2 (also '3.0' / '2.0'), got {fmi!r}")
+
+
+def interface_of(interface: Any, fmi: int) -> str:
+    """Normalise an interface name to ``"me"`` or ``"cs"``.
+
+    Parameters
+    ----------
+    interface : str or None
+        ``"me"``/``"cs"`` (any case; ``"ModelExchange"``/``"CoSimulation"`` also work);
+        ``None`` keeps the historical default: Model Exchange for FMI 3, Co-Simulation
+        for FMI 2.
+    fmi : {2, 3}
+
+    Returns
+    -------
+    str
+    """
+    if interface is None:
+        return "me" if fmi == 3 else "cs"
+    text = str(interface).strip().lower()
+    text = {"modelexchange": "me", "cosimulation": "cs"}.get(text, text)
+    if text not in INTERFACES:
+        raise FMUInputError(
+            f"interface must be 'me' (Model Exchange) or 'cs' (Co-Simulation), got {interface!r}"
+        )
+    return text
+
+
+def _symbols(spec: ModelSpec, sym: Any) -> list[Any]:
     nx, nu, npar = len(spec.states), len(spec.inputs), len(spec.parameters)
-    try:
-        sym = ca.SX
-        t, x, u, p, h = sym.sym("t"), sym.sym("x", nx), sym.sym("u", nu), sym.sym("p", npar), sym.sym("h")
-        out = f(t, x, u, p)
-    except RuntimeError:
-        sym = ca.MX
-        t, x, u, p, h = sym.sym("t"), sym.sym("x", nx), sym.sym("u", nu), sym.sym("p", npar), sym.sym("h")
-        out = f(t, x, u, p)
-    ev = ca.Function("dmeda_eval", [t, x, u, p], out, ["t", "x", "u", "p"], ["xdot", "y"])
+    return [sym.sym("t"), sym.sym("x", nx), sym.sym("u", nu), sym.sym("p", npar)]
 
+
+def model_functions(spec: ModelSpec) -> tuple[ca.Function, ca.Function, ca.Function]:
+    """The three Functions compiled into every FMU.
+
+    Parameters
+    ----------
+    spec : ModelSpec
+
+    Returns
+    -------
+    tuple of casadi.Function
+        ``dmeda_eval(t, x, u, p) -> (xdot, y)``, the RK4 step
+        ``dmeda_step(t, x, u, p, h) -> x_next`` and the forward directional derivative
+        ``dmeda_fwd(t, x, u, p, dx, du, dp) -> (dxdot, dy)``.
+    """
+    f = spec.function
+    for sym in (ca.SX, ca.MX):
+        t, x, u, p = _symbols(spec, sym)
+        try:
+            xdot, y = f(t, x, u, p)
+            break
+        except RuntimeError:
+            if sym is ca.MX:
+                raise
+    names = ["t", "x", "u", "p"]
+    ev = ca.Function("dmeda_eval", [t, x, u, p], [xdot, y], names, ["xdot", "y"])
+    h = sym.sym("h")
     x_next = rk4_expr(lambda xx, tt: f(tt, xx, u, p)[0], x, t, h)
-    step = ca.Function("dmeda_step", [t, x, u, p, h], [x_next], ["t", "x", "u", "p", "h"], ["x_next"])
-    return ev, step
+    step = ca.Function("dmeda_step", [t, x, u, p, h], [x_next], [*names, "h"], ["x_next"])
+    dx, du, dp = sym.sym("dx", x.numel()), sym.sym("du", u.numel()), sym.sym("dp", p.numel())
+    known, seed = ca.vertcat(x, u, p), ca.vertcat(dx, du, dp)
+    dxdot = ca.jtimes(xdot, known, seed) if xdot.numel() else sym(0, 1)
+    dy = ca.jtimes(y, known, seed) if y.numel() else sym(0, 1)
+    fwd = ca.Function(
+        "dmeda_fwd", [t, x, u, p, dx, du, dp], [dxdot, dy], [*names, "dx", "du", "dp"], ["dxdot", "dy"]
+    )
+    return ev, step, fwd
 
 
 def rk4_step_function(spec: ModelSpec) -> ca.Function:
-    """The RK4 step ``dmeda_step(t, x, u, p, h) -> x_next`` compiled into CS FMUs."""
-    return _functions(spec)[1]
+    """The RK4 step ``dmeda_step(t, x, u, p, h) -> x_next`` compiled into CS FMUs.
+
+    Parameters
+    ----------
+    spec : ModelSpec
+
+    Returns
+    -------
+    casadi.Function
+    """
+    return model_functions(spec)[1]
 
 
-def _model_header(spec: ModelSpec, token: str, fixed_step: float, ev: ca.Function, step: ca.Function) -> str:
-    sz_arg = max(ev.sz_arg(), step.sz_arg(), 5)
-    sz_res = max(ev.sz_res(), step.sz_res(), 2)
-    sz_iw = max(ev.sz_iw(), step.sz_iw(), 1)
-    sz_w = max(ev.sz_w(), step.sz_w(), 1)
+def _model_header(
+    spec: ModelSpec, token: str, interface: str, fixed_step: float, fns: tuple[ca.Function, ...]
+) -> str:
+    sz_arg = max(max(f.sz_arg() for f in fns), 7)
+    sz_res = max(max(f.sz_res() for f in fns), 2)
+    sz_iw = max(max(f.sz_iw() for f in fns), 1)
+    sz_w = max(max(f.sz_w() for f in fns), 1)
     start = ", ".join(repr(v) for v in spec.start_vector())
     return "\n".join(
         [
@@ -130,6 +278,8 @@ def _model_header(spec: ModelSpec, token: str, fixed_step: float, ev: ca.Functio
             "#ifndef DMEDA_MODEL_H",
             "#define DMEDA_MODEL_H",
             f'#define DMEDA_TOKEN "{token}"',
+            f"#define DMEDA_HAS_ME {int(interface == 'me')}",
+            f"#define DMEDA_HAS_CS {int(interface == 'cs')}",
             f"#define NX {len(spec.states)}",
             f"#define NU {len(spec.inputs)}",
             f"#define NP {len(spec.parameters)}",
@@ -152,9 +302,29 @@ def _model_header(spec: ModelSpec, token: str, fixed_step: float, ev: ca.Functio
     )
 
 
-def generate_sources(spec: ModelSpec, fmi: int, folder: Path, token: str, fixed_step: float) -> Path:
-    """Write the C sources of the FMU into *folder*; return the wrapper (main) file."""
-    ev, step = _functions(spec)
+def generate_sources(
+    spec: ModelSpec, fmi: int, interface: str, folder: Path, token: str, fixed_step: float
+) -> Path:
+    """Write the C sources of the FMU into *folder*.
+
+    Parameters
+    ----------
+    spec : ModelSpec
+    fmi : {2, 3}
+    interface : {"me", "cs"}
+    folder : Path
+        Target folder (created).
+    token : str
+        Instantiation token compiled into the binary.
+    fixed_step : float
+        Internal RK4 step [s].
+
+    Returns
+    -------
+    Path
+        The wrapper (main) file, the one translation unit to compile.
+    """
+    fns = model_functions(spec)
     folder.mkdir(parents=True, exist_ok=True)
     cwd = os.getcwd()
     try:  # CodeGenerator writes into the current directory
@@ -162,22 +332,35 @@ def generate_sources(spec: ModelSpec, fmi: int, folder: Path, token: str, fixed_
         cg = ca.CodeGenerator(
             "dmeda_codegen.c", {"with_header": False, "with_export": False, "prefix": f"{spec.identifier}_"}
         )
-        cg.add(ev)
-        cg.add(step)
+        for f in fns:
+            cg.add(f)
         cg.generate()
     finally:
         os.chdir(cwd)
-    (folder / "dmeda_model.h").write_text(_model_header(spec, token, fixed_step, ev, step))
+    (folder / "dmeda_model.h").write_text(_model_header(spec, token, interface, fixed_step, fns))
     shutil.copy(_C_DIR / "dmeda_core.h", folder / "dmeda_core.h")
-    main = folder / _WRAPPERS[fmi]
-    shutil.copy(_C_DIR / _WRAPPERS[fmi], main)
+    main = folder / MAIN_SOURCE[fmi]
+    shutil.copy(_C_DIR / MAIN_SOURCE[fmi], main)
     if fmi == 3:
         (folder / "buildDescription.xml").write_text(build_description_xml(spec))
     return main
 
 
 def compile_library(main: Path, output: Path) -> Path:
-    """Compile *main* (one translation unit) into the shared library *output*."""
+    """Compile *main* (one translation unit) into the shared library *output*.
+
+    Parameters
+    ----------
+    main : Path
+        The wrapper source (includes the generated code).
+    output : Path
+        The shared library to write.
+
+    Returns
+    -------
+    Path
+        *output*.
+    """
     cc = find_compiler()
     cmd = [
         cc,
@@ -203,14 +386,22 @@ def compile_library(main: Path, output: Path) -> Path:
     return output
 
 
+def _check_step(fixed_step: Any) -> float:
+    ok = isinstance(fixed_step, (int, float)) and not isinstance(fixed_step, bool)
+    if not (ok and 0 < fixed_step < float("inf")):
+        raise FMUInputError(f"fixed_step must be a positive finite number, got {fixed_step!r}")
+    return float(fixed_step)
+
+
 def export_spec(
     spec: ModelSpec,
     path: str | os.PathLike[str],
-    fmi: int = 3,
+    fmi: Any = 3,
     kind: str = "model",
     fixed_step: float = DEFAULT_FIXED_STEP,
     include_sources: bool = True,
     validate: bool = True,
+    interface: str | None = None,
 ) -> ExportResult:
     """Build the FMU of *spec* and write it atomically to *path*.
 
@@ -220,35 +411,43 @@ def export_spec(
         What to export.
     path : path
         Target ``.fmu`` file (replaced only when everything succeeded).
-    fmi : {3, 2}
-        3: FMI 3.0 Model Exchange; 2: FMI 2.0 Co-Simulation (fixed-step RK4 inside).
+    fmi : {3, 2, "3.0", "2.0"}
+        FMI version.
+    kind : str
+        Label stored in the result (``"plant"``, ``"closed-loop"``, ...).
     fixed_step : float
-        Maximum internal RK4 step of the Co-Simulation FMU [s] (each communication step is
-        split into ``ceil(h / fixed_step)`` equal steps).
+        Maximum internal RK4 step of a Co-Simulation FMU [s] (each communication step is
+        split into ``ceil(h / fixed_step)`` equal steps); the default experiment step.
     include_sources : bool
         Also store the generated C sources under ``sources/``.
     validate : bool
         Run ``fmpy.validation.validate_fmu``; problems raise :class:`FMUError`.
+    interface : {"me", "cs"}, optional
+        Model Exchange or Co-Simulation (default: ME for FMI 3, CS for FMI 2).
+
+    Returns
+    -------
+    ExportResult
 
     Raises
     ------
     FMUInputError
-        Bad arguments (fmi version, step, target suffix).
+        Bad arguments (fmi version, interface, step, target suffix).
     FMUError
         Code generation, compilation or validation failed.
     """
-    if fmi not in _WRAPPERS:
-        raise FMUInputError(f"fmi must be 3 (Model Exchange) or 2 (Co-Simulation), got {fmi!r}")
-    if not (isinstance(fixed_step, (int, float)) and 0 < fixed_step < float("inf")):
-        raise FMUInputError(f"fixed_step must be a positive finite number, got {fixed_step!r}")
+    major = fmi_version(fmi)
+    iface = interface_of(interface, major)
+    step = _check_step(fixed_step)
     target = Path(path)
     if target.suffix.lower() != ".fmu":
         raise FMUInputError(f"FMU file name must end in .fmu, got {target.name!r}")
-    token = instantiation_token(spec, fmi, float(fixed_step))
-    xml = model_description_xml(spec, fmi, token, float(fixed_step))
+    token = instantiation_token(spec, major, iface, step)
+    xml = model_description_xml(spec, major, iface, token, step)
+    problems: tuple[str, ...] = ()
     with tempfile.TemporaryDirectory(prefix="dmeda_fmu_") as tmp:
         src = Path(tmp) / "sources"
-        main = generate_sources(spec, fmi, src, token, float(fixed_step))
+        main = generate_sources(spec, major, iface, src, token, step)
         import fmpy
 
         lib = Path(tmp) / f"{spec.identifier}{fmpy.sharedLibraryExtension}"
@@ -256,7 +455,7 @@ def export_spec(
         with atomic_path(target) as tmp_fmu:
             with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as zf:
                 zf.writestr("modelDescription.xml", xml)
-                zf.write(lib, f"binaries/{platform_folder(fmi)}/{lib.name}")
+                zf.write(lib, f"binaries/{platform_folder(major)}/{lib.name}")
                 if include_sources:
                     for f in sorted(src.iterdir()):
                         zf.write(f, f"sources/{f.name}")
@@ -268,18 +467,29 @@ def export_spec(
                 )
     return ExportResult(
         path=target,
-        fmi=fmi,
+        fmi=major,
         kind=kind,
         identifier=spec.identifier,
         token=token,
-        fixed_step=float(fixed_step),
+        fixed_step=step,
         variables=tuple(v.name for v in spec.variables()),
         problems=problems,
+        interface=iface,
     )
 
 
 def validate_file(path: str | os.PathLike[str]) -> list[str]:
-    """Problems reported by ``fmpy.validation.validate_fmu`` (empty list: valid)."""
+    """Problems reported by ``fmpy.validation.validate_fmu`` (empty list: valid).
+
+    Parameters
+    ----------
+    path : path
+        An FMU file.
+
+    Returns
+    -------
+    list of str
+    """
     from fmpy.validation import validate_fmu
 
     return list(validate_fmu(os.fspath(path)))

@@ -1,9 +1,12 @@
-"""``modelDescription.xml`` for the FMUs dmeda_ctrl writes (FMI 3.0 ME and FMI 2.0 CS).
+"""``modelDescription.xml`` for the FMUs dmeda_ctrl writes: FMI 3.0 / 2.0, ME / CS.
 
-Written by hand (not by CasADi's DaeBuilder) so that the file passes
-``fmpy.validation.validate_fmu`` without problems: no units, plain structured names
-(``der(x)`` for derivatives), states as outputs with ``initial="exact"``, and a complete
-ModelStructure.
+Written by hand (not by CasADi's DaeBuilder) so that every file passes
+``fmpy.validation.validate_fmu`` without problems: plain identifiers (``der(x)`` for
+derivatives), units declared in ``UnitDefinitions`` (derivative units derived from the
+state's: ``m`` -> ``m/s``), states as outputs with ``initial="exact"``, and a complete
+ModelStructure whose dependencies come from the sparsity of CasADi's Jacobian (states
+exposed as outputs depend on nothing, so a plant FMU has no direct feedthrough).
+Directional derivatives are provided (computed with CasADi's forward-mode AD).
 """
 
 from __future__ import annotations
@@ -11,23 +14,62 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import uuid
+from dataclasses import dataclass
 from xml.sax.saxutils import quoteattr
 
 from .._version import __version__
-from .spec import ModelSpec
+from .spec import FMUVariable, ModelSpec
+from .units import derivative_unit, unit_definitions_xml
 
-__all__ = ["model_description_xml", "instantiation_token", "build_description_xml", "MAIN_SOURCE"]
+__all__ = [
+    "model_description_xml",
+    "instantiation_token",
+    "build_description_xml",
+    "MAIN_SOURCE",
+    "INTERFACES",
+    "interface_name",
+]
 
 #: The one translation unit to compile (it includes the generated code) per FMI version.
-MAIN_SOURCE = {3: "fmi3_me.c", 2: "fmi2_cs.c"}
+MAIN_SOURCE = {3: "fmi3.c", 2: "fmi2.c"}
+#: Interfaces an FMU can be exported with: Model Exchange, Co-Simulation.
+INTERFACES = ("me", "cs")
 
 
-def instantiation_token(spec: ModelSpec, fmi: int, fixed_step: float) -> str:
-    """Deterministic GUID-style token from the variables and the model function."""
+def interface_name(interface: str) -> str:
+    """The FMI element name of *interface* (``"ModelExchange"`` / ``"CoSimulation"``).
+
+    Parameters
+    ----------
+    interface : {"me", "cs"}
+
+    Returns
+    -------
+    str
+    """
+    return {"me": "ModelExchange", "cs": "CoSimulation"}[interface]
+
+
+def instantiation_token(spec: ModelSpec, fmi: int, interface: str, fixed_step: float) -> str:
+    """Deterministic GUID-style token from the variables and the model function.
+
+    Parameters
+    ----------
+    spec : ModelSpec
+    fmi : {2, 3}
+    interface : {"me", "cs"}
+    fixed_step : float
+        Internal step of CS FMUs [s].
+
+    Returns
+    -------
+    str
+        ``"{xxxxxxxx-...}"``.
+    """
     h = hashlib.sha256()
-    h.update(f"{fmi}|{fixed_step!r}|{spec.identifier}|".encode())
+    h.update(f"{fmi}|{interface}|{fixed_step!r}|{spec.identifier}|".encode())
     for v in spec.variables():
-        h.update(f"{v.name}={v.start!r};".encode())
+        h.update(f"{v.name}={v.start!r}[{v.unit}];".encode())
     h.update(spec.function.serialize().encode())
     return "{" + str(uuid.UUID(bytes=h.digest()[:16])) + "}"
 
@@ -36,7 +78,7 @@ def _fmt(value: float) -> str:
     return repr(float(value))
 
 
-def _attrs(**kw) -> str:
+def _attrs(**kw: object) -> str:
     return " ".join(f"{k}={quoteattr(str(v))}" for k, v in kw.items() if v is not None and v != "")
 
 
@@ -44,21 +86,122 @@ def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-def _groups(spec: ModelSpec):
-    """(variable, vr, causality, variability, initial, has_start) for the declared variables."""
-    rows = []
-    for i, v in enumerate(spec.states):
-        rows.append((v, spec.vr_states + i, "output", "continuous", "exact", True))
-    for i, v in enumerate(spec.inputs):
-        rows.append((v, spec.vr_inputs + i, "input", "continuous", None, True))
-    for i, v in enumerate(spec.parameters):
-        rows.append((v, spec.vr_parameters + i, "parameter", "tunable", "exact", True))
-    for i, v in enumerate(spec.outputs):
-        rows.append((v, spec.vr_outputs + i, "output", "continuous", "calculated", False))
+@dataclass(frozen=True)
+class _Row:
+    """One variable of the modelDescription."""
+
+    name: str
+    vr: int
+    causality: str
+    variability: str
+    initial: str | None
+    start: float | None
+    description: str
+    unit: str
+    derivative_of: int | None = None
+
+
+def _rows(spec: ModelSpec, interface: str) -> list[_Row]:
+    """All variables in value-reference order (derivatives only for Model Exchange)."""
+    rows = [_Row("time", 0, "independent", "continuous", None, None, "simulation time", "s")]
+
+    def add(
+        group: tuple[FMUVariable, ...], base: int, causality: str, variability: str, initial: str
+    ) -> None:
+        for i, v in enumerate(group):
+            start = None if initial == "calculated" else v.start
+            rows.append(_Row(v.name, base + i, causality, variability, initial, start, v.description, v.unit))
+
+    add(spec.states, spec.vr_states, "output", "continuous", "exact")
+    if interface == "me":
+        for i, v in enumerate(spec.states):
+            rows.append(
+                _Row(
+                    f"der({v.name})",
+                    spec.vr_derivatives + i,
+                    "local",
+                    "continuous",
+                    "calculated",
+                    None,
+                    f"time derivative of {v.name}",
+                    derivative_unit(v.unit),
+                    spec.vr_states + i,
+                )
+            )
+    add(spec.inputs, spec.vr_inputs, "input", "continuous", "")
+    add(spec.parameters, spec.vr_parameters, "parameter", "tunable", "exact")
+    add(spec.outputs, spec.vr_outputs, "output", "continuous", "calculated")
     return rows
 
 
-def _fmi3(spec: ModelSpec, token: str, fixed_step: float) -> str:
+def _structure(spec: ModelSpec, interface: str) -> dict[str, list[tuple[int, list[int] | None]]]:
+    """ModelStructure entries as ``(vr, dependency vrs or None = all)``."""
+    deps = spec.dependencies()
+    states = [(spec.vr_states + i, []) for i in range(len(spec.states))]
+
+    def known(xs: list[int], us: list[int]) -> list[int]:
+        own = [spec.vr_states + i for i in xs] if interface == "me" else []
+        return own + [spec.vr_inputs + j for j in us]
+
+    calc = [(spec.vr_outputs + i, known(xs, us)) for i, (xs, us) in enumerate(deps["outputs"])]
+    ders = [(spec.vr_derivatives + i, known(xs, us)) for i, (xs, us) in enumerate(deps["derivatives"])]
+    initial = [(vr, None) for vr, _ in calc]
+    if interface == "me":
+        initial = sorted(initial + [(vr, None) for vr, _ in ders])
+    return {
+        "outputs": states + calc,  # type: ignore[dict-item]
+        "derivatives": ders if interface == "me" else [],  # type: ignore[dict-item]
+        "initial": initial,
+    }
+
+
+def _experiment(spec: ModelSpec, fixed_step: float) -> str:
+    return (
+        "  <DefaultExperiment "
+        + _attrs(
+            startTime=_fmt(spec.start_time),
+            stopTime=_fmt(spec.stop_time),
+            tolerance="1e-06",
+            stepSize=_fmt(fixed_step),
+        )
+        + "/>"
+    )
+
+
+def _fmi3_variable(row: _Row) -> str:
+    return (
+        "    <Float64 "
+        + _attrs(
+            name=row.name,
+            valueReference=row.vr,
+            description=row.description,
+            causality=row.causality,
+            variability=row.variability,
+            initial=row.initial if row.initial not in (None, "calculated") else None,
+            unit=row.unit,
+            start=_fmt(row.start) if row.start is not None else None,
+            derivative=row.derivative_of,
+        )
+        + "/>"
+    )
+
+
+def _deps(values: list[int] | None) -> str:
+    return "" if values is None else f' dependencies="{" ".join(str(v) for v in values)}"'
+
+
+def _fmi3(spec: ModelSpec, interface: str, token: str, fixed_step: float) -> str:
+    common = dict(
+        modelIdentifier=spec.identifier,
+        canGetAndSetFMUState="true",
+        canSerializeFMUState="true",
+        providesDirectionalDerivatives="true",
+    )
+    if interface == "me":
+        element = _attrs(**common, needsCompletedIntegratorStep="false")
+    else:
+        element = _attrs(**common, canHandleVariableCommunicationStepSize="true")
+    rows = _rows(spec, interface)
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         "<fmiModelDescription "
@@ -72,73 +215,57 @@ def _fmi3(spec: ModelSpec, token: str, fixed_step: float) -> str:
             variableNamingConvention="structured",
         )
         + ">",
-        "  <ModelExchange "
-        + _attrs(
-            modelIdentifier=spec.identifier,
-            needsCompletedIntegratorStep="false",
-            canGetAndSetFMUState="true",
-            canSerializeFMUState="true",
-        )
-        + "/>",
-        "  <DefaultExperiment "
-        + _attrs(
-            startTime=_fmt(spec.start_time),
-            stopTime=_fmt(spec.stop_time),
-            tolerance="1e-06",
-            stepSize=_fmt(fixed_step),
-        )
-        + "/>",
+        f"  <{interface_name(interface)} {element}/>",
+        *unit_definitions_xml(r.unit for r in rows),
+        _experiment(spec, fixed_step),
         "  <ModelVariables>",
-        "    <Float64 "
-        + _attrs(
-            name="time",
-            valueReference=0,
-            causality="independent",
-            variability="continuous",
-            description="simulation time [s]",
-        )
-        + "/>",
+        *[_fmi3_variable(r) for r in rows],
+        "  </ModelVariables>",
+        "  <ModelStructure>",
     ]
-    rows = _groups(spec)
-    for v, vr, causality, variability, initial, has_start in rows:
-        lines.append(
-            "    <Float64 "
-            + _attrs(
-                name=v.name,
-                valueReference=vr,
-                description=v.description,
-                causality=causality,
-                variability=variability,
-                initial=initial if initial != "calculated" else None,
-                start=_fmt(v.start) if has_start else None,
-            )
-            + "/>"
-        )
-    for i, v in enumerate(spec.states):
-        lines.append(
-            "    <Float64 "
-            + _attrs(
-                name=f"der({v.name})",
-                valueReference=spec.vr_derivatives + i,
-                description=f"derivative of {v.name}",
-                causality="local",
-                variability="continuous",
-                derivative=spec.vr_states + i,
-            )
-            + "/>"
-        )
-    lines += ["  </ModelVariables>", "  <ModelStructure>"]
-    outputs = [vr for _v, vr, c, *_ in rows if c == "output"]
-    lines += [f'    <Output valueReference="{vr}"/>' for vr in outputs]
-    ders = [spec.vr_derivatives + i for i in range(len(spec.states))]
-    lines += [f'    <ContinuousStateDerivative valueReference="{vr}"/>' for vr in ders]
-    calculated = [spec.vr_outputs + i for i in range(len(spec.outputs))]
-    lines += [f'    <InitialUnknown valueReference="{vr}"/>' for vr in sorted(calculated + ders)]
+    st = _structure(spec, interface)
+    lines += [f'    <Output valueReference="{vr}"{_deps(d)}/>' for vr, d in st["outputs"]]
+    lines += [
+        f'    <ContinuousStateDerivative valueReference="{vr}"{_deps(d)}/>' for vr, d in st["derivatives"]
+    ]
+    lines += [f'    <InitialUnknown valueReference="{vr}"{_deps(d)}/>' for vr, d in st["initial"]]
     lines += ["  </ModelStructure>", "</fmiModelDescription>", ""]
     return "\n".join(lines)
 
 
-def _fmi2(spec: ModelSpec, token: str, fixed_step: float) -> str:
+def _fmi2_variable(row: _Row, index: dict[int, int]) -> str:
+    real = _attrs(
+        unit=row.unit,
+        start=_fmt(row.start) if row.start is not None else None,
+        derivative=index[row.derivative_of] if row.derivative_of is not None else None,
+    )
+    return (
+        f"    <!-- index {index[row.vr]} -->\n    <ScalarVariable "
+        + _attrs(
+            name=row.name,
+            valueReference=row.vr,
+            description=row.description,
+            causality=row.causality,
+            variability=row.variability,
+            initial=row.initial,
+        )
+        + f"><Real{' ' + real if real else ''}/></ScalarVariable>"
+    )
+
+
+def _fmi2(spec: ModelSpec, interface: str, token: str, fixed_step: float) -> str:
+    caps = dict(
+        modelIdentifier=spec.identifier,
+        canGetAndSetFMUstate="true",
+        canSerializeFMUstate="true",
+        providesDirectionalDerivative="true",
+    )
+    if interface == "me":
+        element = _attrs(**caps, completedIntegratorStepNotNeeded="true")
+    else:
+        element = _attrs(**caps, canHandleVariableCommunicationStepSize="true")
+    rows = _rows(spec, interface)
+    index = {r.vr: k for k, r in enumerate(rows, start=1)}
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         "<fmiModelDescription "
@@ -153,69 +280,75 @@ def _fmi2(spec: ModelSpec, token: str, fixed_step: float) -> str:
             numberOfEventIndicators="0",
         )
         + ">",
-        "  <CoSimulation "
-        + _attrs(
-            modelIdentifier=spec.identifier,
-            canHandleVariableCommunicationStepSize="true",
-            canGetAndSetFMUstate="true",
-            canSerializeFMUstate="true",
-        )
-        + ">",
+        f"  <{interface_name(interface)} {element}>",
         "    <SourceFiles>",
         f'      <File name="{MAIN_SOURCE[2]}"/>',
         "    </SourceFiles>",
-        "  </CoSimulation>",
-        "  <DefaultExperiment "
-        + _attrs(
-            startTime=_fmt(spec.start_time),
-            stopTime=_fmt(spec.stop_time),
-            tolerance="1e-06",
-            stepSize=_fmt(fixed_step),
-        )
-        + "/>",
+        f"  </{interface_name(interface)}>",
+        *unit_definitions_xml(r.unit for r in rows),
+        _experiment(spec, fixed_step),
         "  <ModelVariables>",
+        *[_fmi2_variable(r, index) for r in rows],
+        "  </ModelVariables>",
+        "  <ModelStructure>",
     ]
-    rows = _groups(spec)
-    index = {}
-    for k, (v, vr, causality, variability, initial, has_start) in enumerate(rows, start=1):
-        index[vr] = k
-        real = f'<Real start="{_fmt(v.start)}"/>' if has_start else "<Real/>"
-        lines.append(f"    <!-- index {k} -->")
-        lines.append(
-            "    <ScalarVariable "
-            + _attrs(
-                name=v.name,
-                valueReference=vr,
-                description=v.description,
-                causality=causality,
-                variability=variability,
-                initial=initial,
-            )
-            + f">{real}</ScalarVariable>"
-        )
-    lines += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
-    lines += [f'      <Unknown index="{index[vr]}"/>' for _v, vr, c, *_ in rows if c == "output"]
-    lines.append("    </Outputs>")
-    calculated = [index[spec.vr_outputs + i] for i in range(len(spec.outputs))]
-    if calculated:
-        lines.append("    <InitialUnknowns>")
-        lines += [f'      <Unknown index="{k}"/>' for k in calculated]
-        lines.append("    </InitialUnknowns>")
+    st = _structure(spec, interface)
+
+    def unknowns(tag: str, entries: list[tuple[int, list[int] | None]]) -> list[str]:
+        if not entries:
+            return []
+        body = [
+            f'      <Unknown index="{index[vr]}"{_deps(None if d is None else [index[k] for k in d])}/>'
+            for vr, d in entries
+        ]
+        return [f"    <{tag}>", *body, f"    </{tag}>"]
+
+    lines += unknowns("Outputs", st["outputs"])
+    lines += unknowns("Derivatives", st["derivatives"])
+    lines += unknowns("InitialUnknowns", st["initial"])
     lines += ["  </ModelStructure>", "</fmiModelDescription>", ""]
     return "\n".join(lines)
 
 
-def model_description_xml(spec: ModelSpec, fmi: int, token: str, fixed_step: float) -> str:
-    """The ``modelDescription.xml`` text of *spec* for FMI version *fmi* (3: ME, 2: CS)."""
+def model_description_xml(spec: ModelSpec, fmi: int, interface: str, token: str, fixed_step: float) -> str:
+    """The ``modelDescription.xml`` text of *spec*.
+
+    Parameters
+    ----------
+    spec : ModelSpec
+    fmi : {3, 2}
+        FMI version.
+    interface : {"me", "cs"}
+        Model Exchange or Co-Simulation.
+    token : str
+        Instantiation token / GUID (:func:`instantiation_token`).
+    fixed_step : float
+        Internal RK4 step of CS FMUs, also the default experiment's step size [s].
+
+    Returns
+    -------
+    str
+    """
+    if interface not in INTERFACES:
+        raise ValueError(f"interface must be 'me' or 'cs', got {interface!r}")
     if fmi == 3:
-        return _fmi3(spec, token, fixed_step)
+        return _fmi3(spec, interface, token, fixed_step)
     if fmi == 2:
-        return _fmi2(spec, token, fixed_step)
+        return _fmi2(spec, interface, token, fixed_step)
     raise ValueError(f"fmi must be 2 or 3, got {fmi!r}")
 
 
 def build_description_xml(spec: ModelSpec) -> str:
-    """``sources/buildDescription.xml`` of an FMI 3.0 FMU (lets importers rebuild the binary)."""
+    """``sources/buildDescription.xml`` of an FMI 3.0 FMU (lets importers rebuild the binary).
+
+    Parameters
+    ----------
+    spec : ModelSpec
+
+    Returns
+    -------
+    str
+    """
     return "\n".join(
         [
             '<?xml version="1.0" encoding="UTF-8"?>',

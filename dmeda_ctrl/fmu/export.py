@@ -1,30 +1,138 @@
-"""Public export functions: the plant FMU and the closed-loop FMU.
+"""Public export functions: any CasADi model, the plant, the closed loop and the controller.
 
-``fmi=3`` writes FMI 3.0 Model Exchange, ``fmi=2`` FMI 2.0 Co-Simulation (fixed-step RK4
-inside the FMU). Every FMU is validated with ``fmpy.validation.validate_fmu`` after it is
-written (problems raise :class:`~dmeda_ctrl.errors.FMUError`) and written atomically.
+Every exporter writes FMI 3.0 or 2.0, Model Exchange or Co-Simulation (fixed-step RK4
+inside, :func:`dmeda_ctrl.models.integrators.rk4_expr`), with directional derivatives
+from CasADi's AD, units in the modelDescription and the C sources in the archive.  Every
+FMU is validated with ``fmpy.validation.validate_fmu`` after it is written (problems
+raise :class:`~dmeda_ctrl.errors.FMUError`) and written atomically.
+
+The plant, closed-loop and controller exporters are users of the same path as
+:func:`export_model`: a :class:`~.spec.ModelSpec` built from the models' layouts
+(:mod:`.robot`).
 """
 
 from __future__ import annotations
 
 import os
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
 
 from dmeda_ctrl.config import Config, RobotParameters, default_config
+from dmeda_ctrl.models.closed_loop import ClosedLoop, closed_loop
 
 from .build import DEFAULT_FIXED_STEP, ExportResult, export_spec
-from .spec import closed_loop_spec, plant_spec
+from .ode import NamedSignals, model_spec
+from .robot import closed_loop_spec, controller_spec, plant_spec
 
-__all__ = ["export_plant_fmu", "export_closed_loop_fmu", "build_closed_loop"]
+__all__ = [
+    "export_model",
+    "export_plant_fmu",
+    "export_closed_loop_fmu",
+    "export_controller_fmu",
+    "build_closed_loop",
+]
+
+
+def _identifier_from(path: str | os.PathLike[str]) -> str:
+    stem = re.sub(r"\W", "_", Path(path).stem, flags=re.ASCII) or "model"
+    return stem if not stem[0].isdigit() else f"m_{stem}"
+
+
+def export_model(
+    ode: Any,
+    path: str | os.PathLike[str],
+    *,
+    fmi: Any = "3.0",
+    interface: str = "me",
+    states: NamedSignals | None = None,
+    inputs: NamedSignals | None = None,
+    parameters: NamedSignals | None = None,
+    outputs: Any = None,
+    start: Mapping[str, float] | None = None,
+    units: Mapping[str, str] | None = None,
+    step: float | None = None,
+    identifier: str | None = None,
+    description: str = "",
+    start_time: float = 0.0,
+    stop_time: float = 10.0,
+) -> ExportResult:
+    """Export any CasADi model ``ode(x, u, p) -> xdot`` as a validated FMU.
+
+    Parameters
+    ----------
+    ode : casadi.Function or model object
+        ``casadi.Function('ode', [x, u, p], [xdot])`` (or with a first scalar input ``t``
+        for a time-varying model), or an object with ``ode()`` and ``states``/``inputs``/
+        ``parameters`` Layouts such as ``MechanicalModel``.
+    path : path
+        Target ``.fmu`` file.
+    fmi : {"3.0", "2.0", 3, 2}
+        FMI version.
+    interface : {"me", "cs"}
+        Model Exchange, or Co-Simulation with fixed-step RK4 inside.
+    states, inputs, parameters : Layout or sequence of names, optional
+        Names (units, descriptions, defaults with a Layout) of x, u and p; required unless
+        *ode* carries them.  Parameters given by bare names need a value in *start*.
+    outputs : casadi.Function or (Function, names), optional
+        Calculated outputs ``y(x, u, p)``.
+    start : mapping, optional
+        Start values of states/inputs and defaults of parameters by name.
+    units : mapping, optional
+        Units by name (``m``, ``rad/s``, ``N.m``, ``kg.m2`` ...).
+    step : float, optional
+        Internal RK4 step of a CS FMU (default 1 ms); the default experiment step.
+    identifier : str, optional
+        FMI model identifier (default: from the file name).
+    description : str
+        One line for the modelDescription.
+    start_time, stop_time : float
+        Default experiment [s].
+
+    Returns
+    -------
+    ExportResult
+
+    Raises
+    ------
+    FMUInputError
+        Bad model, names, units or arguments (one line naming the argument).
+    FMUError
+        Compilation or validation failed.
+    """
+    spec = model_spec(
+        ode,
+        states=states,
+        inputs=inputs,
+        parameters=parameters,
+        outputs=outputs,
+        start=start,
+        units=units,
+        identifier=identifier or _identifier_from(path),
+        description=description,
+        start_time=start_time,
+        stop_time=stop_time,
+    )
+    return export_spec(
+        spec,
+        path,
+        fmi=fmi,
+        interface=interface,
+        kind="model",
+        fixed_step=DEFAULT_FIXED_STEP if step is None else step,
+    )
 
 
 def export_plant_fmu(
     path: str | os.PathLike[str],
     params: RobotParameters | None = None,
-    fmi: int = 3,
+    fmi: Any = 3,
     fixed_step: float = DEFAULT_FIXED_STEP,
-    initial_state=(0.0, 0.0, 0.0, 0.0, 0.0),
+    initial_state: Any = (0.0, 0.0, 0.0, 0.0, 0.0),
+    interface: str | None = None,
 ) -> ExportResult:
-    """Export the robot plant (DESIGN.md §3, variables of §9) as an FMU.
+    """Export the robot plant as an FMU.
 
     Parameters
     ----------
@@ -32,34 +140,55 @@ def export_plant_fmu(
         Target ``.fmu`` file.
     params : RobotParameters, optional
         Defaults of the tunable parameters.
-    fmi : {3, 2}
-        3: FMI 3.0 Model Exchange (default); 2: FMI 2.0 Co-Simulation.
+    fmi : {3, 2, "3.0", "2.0"}
+        FMI version.
     fixed_step : float
-        Internal RK4 step of the Co-Simulation FMU [s].
-    initial_state : 5 floats
+        Internal RK4 step of a Co-Simulation FMU [s].
+    initial_state : array_like
         Start values of x, y, theta, v, omega.
+    interface : {"me", "cs"}, optional
+        Default: Model Exchange for FMI 3, Co-Simulation for FMI 2.
+
+    Returns
+    -------
+    ExportResult
     """
     spec = plant_spec(params, initial_state)
-    return export_spec(spec, path, fmi=fmi, kind="plant", fixed_step=fixed_step)
+    return export_spec(spec, path, fmi=fmi, interface=interface, kind="plant", fixed_step=fixed_step)
 
 
-def build_closed_loop(reference="circle", config: Config | None = None, disturbance="constant"):
-    """The native closed loop the closed-loop FMU is generated from."""
-    from dmeda_ctrl.models.closed_loop import closed_loop
+def build_closed_loop(
+    reference: Any = "circle", config: Config | None = None, disturbance: Any = "constant"
+) -> ClosedLoop:
+    """The native closed loop the closed-loop and controller FMUs are generated from.
 
+    Parameters
+    ----------
+    reference : {"line", "circle"}, path or Reference
+        Reference trajectory.
+    config : Config, optional
+        Robot parameters and gains.
+    disturbance : {"constant", "none", "square"} or DisturbanceSpec
+        Plant disturbance.
+
+    Returns
+    -------
+    ClosedLoop
+    """
     return closed_loop(config or default_config(), reference=reference, disturbance_spec=disturbance)
 
 
 def export_closed_loop_fmu(
     path: str | os.PathLike[str],
-    reference="circle",
+    reference: Any = "circle",
     config: Config | None = None,
-    fmi: int = 3,
-    disturbance="constant",
+    fmi: Any = 3,
+    disturbance: Any = "constant",
     fixed_step: float = DEFAULT_FIXED_STEP,
-    x0=None,
+    x0: Any = None,
     stop_time: float | None = None,
-    loop=None,
+    loop: ClosedLoop | None = None,
+    interface: str | None = None,
 ) -> ExportResult:
     """Export the DME-DA closed loop with its reference as one FMU.
 
@@ -72,13 +201,67 @@ def export_closed_loop_fmu(
         compiled into the FMU as a linear-interpolation table.
     config : Config, optional
         Robot parameters and gains (defaults of the tunable FMU parameters).
-    fmi : {3, 2}
-        3: FMI 3.0 Model Exchange; 2: FMI 2.0 Co-Simulation.
+    fmi : {3, 2, "3.0", "2.0"}
+        FMI version.
     disturbance : {"constant", "none", "square"}
         Disturbance of the plant inside the loop.
+    fixed_step : float
+        Internal RK4 step of a Co-Simulation FMU [s].
+    x0 : array_like, optional
+        Start values of the states (default ``loop.x0()``).
+    stop_time : float, optional
+        Default experiment stop time.
     loop : ClosedLoop, optional
         Use this closed loop instead of building one from the other arguments.
+    interface : {"me", "cs"}, optional
+        Default: Model Exchange for FMI 3, Co-Simulation for FMI 2.
+
+    Returns
+    -------
+    ExportResult
     """
     loop = loop or build_closed_loop(reference, config, disturbance)
     spec = closed_loop_spec(loop, x0=x0, stop_time=stop_time)
-    return export_spec(spec, path, fmi=fmi, kind="closed-loop", fixed_step=fixed_step)
+    return export_spec(spec, path, fmi=fmi, interface=interface, kind="closed-loop", fixed_step=fixed_step)
+
+
+def export_controller_fmu(
+    path: str | os.PathLike[str],
+    reference: Any = "circle",
+    config: Config | None = None,
+    fmi: Any = 3,
+    fixed_step: float = DEFAULT_FIXED_STEP,
+    stop_time: float | None = None,
+    loop: ClosedLoop | None = None,
+    interface: str | None = None,
+) -> ExportResult:
+    """Export the DME-DA controller (Kanayama + dynamic controller + ESO + reference) as an FMU.
+
+    Parameters
+    ----------
+    path : path
+        Target ``.fmu`` file.
+    reference : {"line", "circle"}, path or Reference
+        Reference trajectory compiled into the FMU (table, line or circle).
+    config : Config, optional
+        Gains (tunable FMU parameters) and the controller's nominal robot model.
+    fmi : {3, 2, "3.0", "2.0"}
+        FMI version.
+    fixed_step : float
+        Internal RK4 step of a Co-Simulation FMU [s].
+    stop_time : float, optional
+        Default experiment stop time.
+    loop : ClosedLoop, optional
+        Cut the controller out of this closed loop (no actuation delay).
+    interface : {"me", "cs"}, optional
+        Default: Model Exchange for FMI 3, Co-Simulation for FMI 2.
+
+    Returns
+    -------
+    ExportResult
+        Inputs ``x, y, theta, v, omega``; outputs ``tau_r, tau_l``, ``position_error``,
+        the ESO states (``z2_v``, ``z2_omega`` ...), reference and tracking errors.
+    """
+    loop = loop or build_closed_loop(reference, config)
+    spec = controller_spec(loop, stop_time=stop_time)
+    return export_spec(spec, path, fmi=fmi, interface=interface, kind="controller", fixed_step=fixed_step)

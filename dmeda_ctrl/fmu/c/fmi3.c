@@ -1,4 +1,7 @@
-/* dmeda_ctrl FMI 3.0 Model Exchange wrapper around CasADi-generated model code.
+/* dmeda_ctrl FMI 3.0 wrapper (Model Exchange and Co-Simulation) around CasADi-generated code.
+ * The interface the modelDescription declares is enabled by DMEDA_HAS_ME / DMEDA_HAS_CS
+ * (dmeda_model.h); Co-Simulation integrates with fixed-step RK4 (dmeda_step), splitting a
+ * communication step into ceil(h / DMEDA_FIXED_STEP) equal steps with the inputs held.
  * Compiled as one translation unit: dmeda_model.h + dmeda_codegen.c + this file. */
 #include "fmi3Functions.h"
 #include "dmeda_model.h"
@@ -36,13 +39,15 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
   return fmi3OK;
 }
 
-fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
-                                          fmi3String resourcePath, fmi3Boolean visible,
-                                          fmi3Boolean loggingOn,
-                                          fmi3InstanceEnvironment instanceEnvironment,
-                                          fmi3LogMessageCallback logMessage) {
+static fmi3Instance dmeda_fmi3_new(fmi3String instanceName, fmi3String instantiationToken,
+                                   fmi3InstanceEnvironment instanceEnvironment,
+                                   fmi3LogMessageCallback logMessage, int enabled,
+                                   const char* refusal) {
   dmeda_fmi3_instance* inst;
-  (void)resourcePath; (void)visible; (void)loggingOn;
+  if (!enabled) {
+    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError", refusal);
+    return NULL;
+  }
   if (instantiationToken == NULL || strcmp(instantiationToken, DMEDA_TOKEN) != 0) {
     if (logMessage)
       logMessage(instanceEnvironment, fmi3Error, "logStatusError",
@@ -61,20 +66,29 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
   return (fmi3Instance)inst;
 }
 
+fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
+                                          fmi3String resourcePath, fmi3Boolean visible,
+                                          fmi3Boolean loggingOn,
+                                          fmi3InstanceEnvironment instanceEnvironment,
+                                          fmi3LogMessageCallback logMessage) {
+  (void)resourcePath; (void)visible; (void)loggingOn;
+  return dmeda_fmi3_new(instanceName, instantiationToken, instanceEnvironment, logMessage,
+                        DMEDA_HAS_ME,
+                        "this FMU was exported for Co-Simulation only (export with --interface me)");
+}
+
 fmi3Instance fmi3InstantiateCoSimulation(
     fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
     fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
     fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
     size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
     fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
-  (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible;
-  (void)loggingOn; (void)eventModeUsed; (void)earlyReturnAllowed;
-  (void)requiredIntermediateVariables; (void)nRequiredIntermediateVariables;
-  (void)intermediateUpdate;
-  if (logMessage)
-    logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-               "this FMU supports Model Exchange only (export with --fmi 2 for Co-Simulation)");
-  return NULL;
+  (void)resourcePath; (void)visible; (void)loggingOn; (void)eventModeUsed;
+  (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
+  (void)nRequiredIntermediateVariables; (void)intermediateUpdate;
+  return dmeda_fmi3_new(instanceName, instantiationToken, instanceEnvironment, logMessage,
+                        DMEDA_HAS_CS,
+                        "this FMU was exported for Model Exchange only (export with --interface cs)");
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(
@@ -86,7 +100,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(
   (void)loggingOn; (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
   if (logMessage)
     logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-               "this FMU supports Model Exchange only");
+               "this FMU does not support Scheduled Execution");
   return NULL;
 }
 
@@ -260,9 +274,13 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueRe
                                         size_t nUnknowns, const fmi3ValueReference knowns[],
                                         size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
                                         fmi3Float64 sensitivity[], size_t nSensitivity) {
-  (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
-  (void)sensitivity; (void)nSensitivity;
-  UNSUPPORTED("fmi3GetDirectionalDerivative");
+  if (nSeed != nKnowns || nSensitivity != nUnknowns) {
+    dmeda_logf(M, 3, "fmi3GetDirectionalDerivative: scalar variables only (nSeed = nKnowns, "
+               "nSensitivity = nUnknowns)");
+    return fmi3Error;
+  }
+  return dmeda_directional(M, unknowns, nUnknowns, knowns, nKnowns, seed, sensitivity) ? fmi3Error
+                                                                                        : fmi3OK;
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
@@ -428,7 +446,7 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t* nConti
   return fmi3OK;
 }
 
-fmi3Status fmi3EnterStepMode(fmi3Instance instance) { UNSUPPORTED("fmi3EnterStepMode"); }
+fmi3Status fmi3EnterStepMode(fmi3Instance instance) { (void)instance; return fmi3OK; }
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                                     size_t nValueReferences, const fmi3Int32 orders[],
@@ -441,10 +459,20 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Float64 communicationStepSize, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                       fmi3Boolean* eventHandlingNeeded, fmi3Boolean* terminateSimulation,
                       fmi3Boolean* earlyReturn, fmi3Float64* lastSuccessfulTime) {
-  (void)currentCommunicationPoint; (void)communicationStepSize;
-  (void)noSetFMUStatePriorToCurrentPoint; (void)eventHandlingNeeded; (void)terminateSimulation;
-  (void)earlyReturn; (void)lastSuccessfulTime;
-  UNSUPPORTED("fmi3DoStep");
+  (void)noSetFMUStatePriorToCurrentPoint;
+  if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
+  if (terminateSimulation) *terminateSimulation = fmi3False;
+  if (earlyReturn) *earlyReturn = fmi3False;
+  if (lastSuccessfulTime) *lastSuccessfulTime = currentCommunicationPoint;
+  if (!DMEDA_HAS_CS) UNSUPPORTED("fmi3DoStep (Model Exchange FMU)");
+  if (!(communicationStepSize > 0.0)) {
+    dmeda_logf(M, 3, "fmi3DoStep: communication step size must be > 0, got %g", communicationStepSize);
+    return fmi3Error;
+  }
+  M->v[0] = currentCommunicationPoint;
+  if (dmeda_advance(M, communicationStepSize)) return fmi3Error;
+  if (lastSuccessfulTime) *lastSuccessfulTime = M->v[0];
+  return dmeda_update(M) ? fmi3Error : fmi3OK;
 }
 
 fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
