@@ -2,7 +2,9 @@
 
 ::
 
-    dmeda fmu export --kind plant|closed-loop [--fmi 3|2] [--reference line|circle|FILE] --out FILE.fmu
+    dmeda fmu export --kind plant|closed-loop|controller [--fmi 3|2] [--interface me|cs]
+                     [--reference line|circle|FILE] --out FILE.fmu
+    dmeda fmu export --model FILE.py:FUNC [--fmi 3|2] [--interface me|cs] --out FILE.fmu
     dmeda fmu validate FILE.fmu [--json]
     dmeda fmu simulate FILE.fmu [--duration T] [--step H] [--set NAME=VALUE ...] [--json]
     dmeda fmu cosim FILE.fmu [--duration T] [--step H] [--reference ...] [--map NAME=FMUNAME ...] [--json]
@@ -36,16 +38,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub.required = True
 
     p = sub.add_parser("export", parents=[common], help="write a validated FMU (atomically)")
-    p.add_argument("--kind", choices=("plant", "closed-loop"), default="plant")
     p.add_argument(
-        "--fmi",
-        type=int,
-        choices=(3, 2),
-        default=3,
-        help="3: FMI 3.0 Model Exchange (default); 2: FMI 2.0 Co-Simulation",
+        "--kind",
+        choices=("plant", "closed-loop", "controller", "model"),
+        default=None,
+        help="what to export (default: plant; 'model' with --model)",
     )
     p.add_argument(
-        "--reference", default="circle", help="line, circle or a reference JSON file (closed loop)"
+        "--model",
+        metavar="FILE.py:FUNC",
+        help="export your own model: FUNC() returns a MechanicalModel-like object, an ode Function "
+        "plus names (a dict of export_model arguments or (ode, states, inputs, parameters))",
+    )
+    p.add_argument("--fmi", type=int, choices=(3, 2), default=3, help="FMI version 3.0 (default) or 2.0")
+    p.add_argument(
+        "--interface",
+        choices=("me", "cs"),
+        default=None,
+        help="me: Model Exchange, cs: Co-Simulation (default: me for --fmi 3, cs for --fmi 2)",
+    )
+    p.add_argument(
+        "--reference",
+        default="circle",
+        help="line, circle or a reference JSON file (closed loop, controller)",
     )
     p.add_argument(
         "--disturbance",
@@ -92,24 +107,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _export(args, config) -> int:
-    from ..fmu.export import export_closed_loop_fmu, export_plant_fmu
+    from ..fmu.export import (
+        export_closed_loop_fmu,
+        export_controller_fmu,
+        export_model,
+        export_plant_fmu,
+        load_model,
+    )
 
-    if args.kind == "plant":
-        res = export_plant_fmu(args.out, config.robot, fmi=args.fmi, fixed_step=args.fixed_step)
+    kind = args.kind or ("model" if args.model else "plant")
+    if (kind == "model") != bool(args.model):
+        raise FMUInputError("--model FILE.py:FUNC goes with --kind model (or no --kind)")
+    interface = args.interface or ("me" if args.fmi == 3 else "cs")
+    common = {"fmi": args.fmi, "interface": interface}
+    if kind == "model":
+        kwargs = load_model(args.model)
+        kwargs.setdefault("step", args.fixed_step)
+        res = export_model(kwargs.pop("ode"), args.out, **common, **kwargs)
+    elif kind == "plant":
+        res = export_plant_fmu(args.out, config.robot, fixed_step=args.fixed_step, **common)
+    elif kind == "controller":
+        res = export_controller_fmu(
+            args.out, reference=args.reference, config=config, fixed_step=args.fixed_step, **common
+        )
     else:
         res = export_closed_loop_fmu(
             args.out,
             reference=args.reference,
             config=config,
-            fmi=args.fmi,
             disturbance=args.disturbance,
             fixed_step=args.fixed_step,
+            **common,
         )
     d = res.to_dict()
     emit(
         args,
         d,
-        f"wrote {d['path']} ({d['kind']}, FMI {'3.0 ME' if res.fmi == 3 else '2.0 CS'}, "
+        f"wrote {d['path']} ({d['kind']}, FMI {d['fmi_version']} {d['interface']}, "
         f"{len(d['variables'])} variables); validate_fmu: no problems",
     )
     return 0
