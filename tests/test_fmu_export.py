@@ -119,13 +119,14 @@ def test_plant_parameters_are_tunable():
     assert relative_difference(fmu, default) > 1e-2
 
 
-def test_plant_me_runs_with_fmpy_euler():
-    """No event indicators: fmi3GetEventIndicators(n=0) returns OK, so Euler works."""
+@pytest.mark.parametrize("fmi", [3, 2])
+def test_plant_me_runs_with_fmpy_euler(fmi):
+    """No event indicators: fmi3/fmi2GetEventIndicators(n=0) return OK, so Euler works."""
     from dmeda_ctrl.fmu.compare import plant_solution
     from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
 
     res = simulate_with_fmpy(
-        cache.plant_fmu(3),
+        cache.plant_fmu(fmi, "me"),
         duration=1.0,
         step=1e-4,
         solver="Euler",
@@ -190,6 +191,24 @@ def test_cs_internal_substeps_split_the_communication_step():
         np.array(RobotParameters().as_vector()),
     )
     assert np.max(np.abs(fmu - ref[::10])) < 1e-9
+
+
+@pytest.mark.parametrize("fmi", [3, 2])
+def test_cs_substeps_advance_time_in_a_time_varying_model(fmi):
+    """Closed-loop CS FMU (RK4 at 1 ms inside) at a 10 ms communication step = native RK4 at
+    1 ms, sampled every 10th step, to 1e-9: each of the ten sub-steps runs at its own time
+    (the reference is time-varying; the mutant ``tk = t0`` in ``c/dmeda_core.h``, all
+    sub-steps at the step's start time, differs by 4.6e-3 relative — the autonomous plant
+    of the test above cannot see it)."""
+    from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
+    from dmeda_ctrl.models.simulate import simulate
+
+    loop = cache.closed_loop("circle")
+    res = simulate_with_fmpy(cache.closed_loop_fmu("circle", fmi, "cs"), duration=2.0, step=1e-2)
+    t, fmu = _states(res, loop.state_names)
+    native = simulate(loop, 2.0, 1e-3, method="rk4")
+    assert t.size == 201 and np.allclose(t, native.t[::10])
+    assert np.max(np.abs(fmu - native.states[::10]) / (1 + np.abs(native.states[::10]))) < 1e-9
 
 
 @pytest.mark.parametrize("reference", ["line", "circle"])

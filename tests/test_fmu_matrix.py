@@ -15,7 +15,6 @@ Run with ``-s`` to see the measured numbers (lines starting with ``MATRIX``).
 
 from __future__ import annotations
 
-import shutil
 import xml.etree.ElementTree as ET
 import zipfile
 
@@ -40,56 +39,6 @@ def _fmu(kind: str, fmi: int, interface: str):
 def record(what: str, **numbers: float) -> None:
     """Print one measured line (visible with ``pytest -s``)."""
     print("MATRIX", what, " ".join(f"{k}={v:.3g}" for k, v in numbers.items()))
-
-
-class RawFMU:
-    """Test-local low-level access: instantiate, initialise, get/set by name, step."""
-
-    def __init__(self, path, interface: str, tmp_path, start: dict[str, float] | None = None):
-        from fmpy import extract, instantiate_fmu, read_model_description
-
-        self.md = read_model_description(str(path))
-        self.dir = extract(str(path), unzipdir=str(tmp_path / f"x_{path.stem}"))
-        self.fmi3 = self.md.fmiVersion.startswith("3")
-        kind = "ModelExchange" if interface == "me" else "CoSimulation"
-        self.fmu = instantiate_fmu(self.dir, self.md, fmi_type=kind)
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.t0 = float(self.md.defaultExperiment.startTime)
-        if self.fmi3:
-            self.fmu.enterInitializationMode(startTime=self.t0)
-        else:
-            self.fmu.setupExperiment(startTime=self.t0)
-            self.fmu.enterInitializationMode()
-        if start:
-            self.set(list(start), list(start.values()))
-        self.fmu.exitInitializationMode()
-
-    def names(self, causality: str, initial: str | None = None) -> list[str]:
-        return [
-            v.name
-            for v in self.md.modelVariables
-            if v.causality == causality and (initial is None or v.initial == initial)
-        ]
-
-    def get(self, names) -> np.ndarray:
-        vrs = [self.vr[n] for n in names]
-        return np.array(self.fmu.getFloat64(vrs) if self.fmi3 else self.fmu.getReal(vrs), dtype=float)
-
-    def set(self, names, values) -> None:
-        vrs, vals = [self.vr[n] for n in names], [float(v) for v in values]
-        self.fmu.setFloat64(vrs, vals) if self.fmi3 else self.fmu.setReal(vrs, vals)
-
-    def directional(self, unknowns, knowns, seed) -> np.ndarray:
-        u, k = [self.vr[n] for n in unknowns], [self.vr[n] for n in knowns]
-        return np.array(self.fmu.getDirectionalDerivative(u, k, list(map(float, seed))), dtype=float)
-
-    def step(self, t: float, h: float) -> None:
-        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-
-    def close(self) -> None:
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-        shutil.rmtree(self.dir, ignore_errors=True)
 
 
 # --------------------------------------------------------------------------- validation
@@ -245,22 +194,6 @@ def test_closed_loop_matrix_vs_native(fmi, interface):
         assert rel < 1e-9 and perr < 1e-9
 
 
-def _controller_native(loop):
-    """Native controller with the measurement held: rate, RK4 step and torque Functions."""
-    from dmeda_ctrl.models.integrators import rk4_step
-
-    xc, m, t = ca.SX.sym("xc", loop.n_core - 5), ca.SX.sym("m", 5), ca.SX.sym("t")
-    p, noise = loop.parameters.sym(), ca.SX.zeros(2)
-    xk = ca.vertcat(m, xc)
-    _, sent = loop.core(xk, t, p, noise, ca.SX.zeros(loop.delay_width))
-    xdot, _ = loop.core(xk, t, p, noise, sent)
-    outs = dict(zip(loop.core_outputs.name_out(), loop.core_outputs(xk, t, p, noise, sent)))
-    rate = ca.Function("ctrl_rate", [xc, t, m, p], [xdot[5:]], ["x", "t", "m", "p"], ["xdot"])
-    tau = ca.Function("ctrl_tau", [xc, t, m, p], [outs["tau"]])
-    dae = {"x": xc, "t": t, "p": ca.vertcat(m, p), "ode": xdot[5:]}
-    return rate, rk4_step(rate, H), tau, dae
-
-
 @pytest.mark.parametrize("fmi,interface", MATRIX)
 def test_controller_matrix_vs_native(fmi, interface):
     """Measurements held at an off-reference pose for 1 s. ME: FMPy CVode (1e-10) vs CasADi
@@ -268,7 +201,7 @@ def test_controller_matrix_vs_native(fmi, interface):
     from fmpy import simulate_fmu
 
     loop = cache.closed_loop("circle")
-    rate, step, tau, dae = _controller_native(loop)
+    rate, step, tau, dae = cache.controller_native(loop)
     meas = loop.x0()[:5] + np.array([0.05, -0.03, 0.02, 0.01, -0.02])
     names = loop.states.group("eso").names
     out = 0.01 if interface == "me" else H
@@ -318,7 +251,7 @@ def _operating_point(kind: str) -> dict[str, float]:
 def test_directional_derivatives_match_finite_differences(kind, fmi, interface, tmp_path):
     """fmi*GetDirectionalDerivative (CasADi AD) vs central differences through the FMU:
     max |AD - FD| / (1 + |FD|) <= 1e-5 over every (unknown, known) pair."""
-    fmu = RawFMU(_fmu(kind, fmi, interface), interface, tmp_path, start=_operating_point(kind))
+    fmu = cache.RawFMU(_fmu(kind, fmi, interface), interface, tmp_path, start=_operating_point(kind))
     try:
         states = fmu.names("output", "exact")
         knowns = states + fmu.names("input") + fmu.names("parameter")
@@ -350,7 +283,7 @@ def test_directional_derivatives_match_finite_differences(kind, fmi, interface, 
 def test_directional_derivative_rejects_time_and_bad_knowns(tmp_path):
     from fmpy.fmi1 import FMICallException
 
-    fmu = RawFMU(cache.plant_fmu(2, "me"), "me", tmp_path)
+    fmu = cache.RawFMU(cache.plant_fmu(2, "me"), "me", tmp_path)
     try:
         with pytest.raises(FMICallException):
             fmu.directional(["der(v)"], ["time"], [1.0])
