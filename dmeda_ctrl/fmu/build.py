@@ -227,7 +227,8 @@ def model_functions(spec: ModelSpec) -> tuple[ca.Function, ca.Function, ca.Funct
         ``dmeda_fwd(t, x, u, p, dx, du, dp) -> (dxdot, dy)``.
     """
     f = spec.function
-    for sym in (ca.SX, ca.MX):
+    kinds: tuple[Any, ...] = (ca.SX, ca.MX)
+    for sym in kinds:
         t, x, u, p = _symbols(spec, sym)
         try:
             xdot, y = f(t, x, u, p)
@@ -443,28 +444,7 @@ def export_spec(
     if target.suffix.lower() != ".fmu":
         raise FMUInputError(f"FMU file name must end in .fmu, got {target.name!r}")
     token = instantiation_token(spec, major, iface, step)
-    xml = model_description_xml(spec, major, iface, token, step)
-    problems: tuple[str, ...] = ()
-    with tempfile.TemporaryDirectory(prefix="dmeda_fmu_") as tmp:
-        src = Path(tmp) / "sources"
-        main = generate_sources(spec, major, iface, src, token, step)
-        import fmpy
-
-        lib = Path(tmp) / f"{spec.identifier}{fmpy.sharedLibraryExtension}"
-        compile_library(main, lib)
-        with atomic_path(target) as tmp_fmu:
-            with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as zf:
-                zf.writestr("modelDescription.xml", xml)
-                zf.write(lib, f"binaries/{platform_folder(major)}/{lib.name}")
-                if include_sources:
-                    for f in sorted(src.iterdir()):
-                        zf.write(f, f"sources/{f.name}")
-            problems = tuple(validate_file(tmp_fmu)) if validate else ()
-            if problems:
-                raise FMUError(
-                    f"exported FMU fails validation: {problems[0]}"
-                    + (f" (+{len(problems) - 1} more)" if len(problems) > 1 else "")
-                )
+    problems = _pack(spec, target, major, iface, token, step, include_sources, validate)
     return ExportResult(
         path=target,
         fmi=major,
@@ -476,6 +456,41 @@ def export_spec(
         problems=problems,
         interface=iface,
     )
+
+
+def _pack(
+    spec: ModelSpec,
+    target: Path,
+    fmi: int,
+    interface: str,
+    token: str,
+    step: float,
+    include_sources: bool,
+    validate: bool,
+) -> tuple[str, ...]:
+    """Generate, compile, zip and validate; the archive replaces *target* only if valid."""
+    import fmpy
+
+    xml = model_description_xml(spec, fmi, interface, token, step)
+    with tempfile.TemporaryDirectory(prefix="dmeda_fmu_") as tmp:
+        src = Path(tmp) / "sources"
+        main = generate_sources(spec, fmi, interface, src, token, step)
+        lib = Path(tmp) / f"{spec.identifier}{fmpy.sharedLibraryExtension}"
+        compile_library(main, lib)
+        with atomic_path(target) as tmp_fmu:
+            with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as zf:
+                zf.writestr("modelDescription.xml", xml)
+                zf.write(lib, f"binaries/{platform_folder(fmi)}/{lib.name}")
+                if include_sources:
+                    for f in sorted(src.iterdir()):
+                        zf.write(f, f"sources/{f.name}")
+            problems = tuple(validate_file(tmp_fmu)) if validate else ()
+            if problems:
+                raise FMUError(
+                    f"exported FMU fails validation: {problems[0]}"
+                    + (f" (+{len(problems) - 1} more)" if len(problems) > 1 else "")
+                )
+    return problems
 
 
 def validate_file(path: str | os.PathLike[str]) -> list[str]:

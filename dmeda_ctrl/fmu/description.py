@@ -134,25 +134,26 @@ def _rows(spec: ModelSpec, interface: str) -> list[_Row]:
     return rows
 
 
-def _structure(spec: ModelSpec, interface: str) -> dict[str, list[tuple[int, list[int] | None]]]:
+_Entries = list[tuple[int, list[int] | None]]
+
+
+def _structure(spec: ModelSpec, interface: str) -> dict[str, _Entries]:
     """ModelStructure entries as ``(vr, dependency vrs or None = all)``."""
     deps = spec.dependencies()
-    states = [(spec.vr_states + i, []) for i in range(len(spec.states))]
+    states: _Entries = [(spec.vr_states + i, []) for i in range(len(spec.states))]
 
     def known(xs: list[int], us: list[int]) -> list[int]:
         own = [spec.vr_states + i for i in xs] if interface == "me" else []
         return own + [spec.vr_inputs + j for j in us]
 
-    calc = [(spec.vr_outputs + i, known(xs, us)) for i, (xs, us) in enumerate(deps["outputs"])]
-    ders = [(spec.vr_derivatives + i, known(xs, us)) for i, (xs, us) in enumerate(deps["derivatives"])]
-    initial = [(vr, None) for vr, _ in calc]
+    calc: _Entries = [(spec.vr_outputs + i, known(xs, us)) for i, (xs, us) in enumerate(deps["outputs"])]
+    ders: _Entries = [
+        (spec.vr_derivatives + i, known(xs, us)) for i, (xs, us) in enumerate(deps["derivatives"])
+    ]
+    initial: _Entries = [(vr, None) for vr, _ in calc]
     if interface == "me":
-        initial = sorted(initial + [(vr, None) for vr, _ in ders])
-    return {
-        "outputs": states + calc,  # type: ignore[dict-item]
-        "derivatives": ders if interface == "me" else [],  # type: ignore[dict-item]
-        "initial": initial,
-    }
+        initial = sorted(initial + [(vr, None) for vr, _ in ders], key=lambda e: e[0])
+    return {"outputs": states + calc, "derivatives": ders if interface == "me" else [], "initial": initial}
 
 
 def _experiment(spec: ModelSpec, fixed_step: float) -> str:

@@ -89,32 +89,23 @@ def export_model(
     Parameters
     ----------
     ode : casadi.Function or model object
-        ``casadi.Function('ode', [x, u, p], [xdot])`` (or with a first scalar input ``t``
-        for a time-varying model), or an object with ``ode()`` and ``states``/``inputs``/
-        ``parameters`` Layouts such as ``MechanicalModel``.
+        ``casadi.Function('ode', [x, u, p], [xdot])`` (a first scalar input ``t`` makes it
+        time-varying), or an object with ``ode()`` and ``states``/``inputs``/``parameters``
+        Layouts such as ``MechanicalModel`` (see :func:`.ode.model_spec`).
     path : path
         Target ``.fmu`` file.
     fmi : {"3.0", "2.0", 3, 2}
         FMI version.
     interface : {"me", "cs"}
         Model Exchange, or Co-Simulation with fixed-step RK4 inside.
-    states, inputs, parameters : Layout or sequence of names, optional
-        Names (units, descriptions, defaults with a Layout) of x, u and p; required unless
-        *ode* carries them.  Parameters given by bare names need a value in *start*.
-    outputs : casadi.Function or (Function, names), optional
-        Calculated outputs ``y(x, u, p)``.
-    start : mapping, optional
-        Start values of states/inputs and defaults of parameters by name.
-    units : mapping, optional
-        Units by name (``m``, ``rad/s``, ``N.m``, ``kg.m2`` ...).
+    states, inputs, parameters, outputs, start, units : optional
+        Names and signals as in :func:`.ode.model_spec`.
     step : float, optional
         Internal RK4 step of a CS FMU (default 1 ms); the default experiment step.
     identifier : str, optional
         FMI model identifier (default: from the file name).
-    description : str
-        One line for the modelDescription.
-    start_time, stop_time : float
-        Default experiment [s].
+    description, start_time, stop_time : optional
+        Text and default experiment [s] for the modelDescription.
 
     Returns
     -------

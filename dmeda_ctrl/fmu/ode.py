@@ -141,14 +141,15 @@ def _output_names(outputs: Any) -> tuple[ca.Function | None, NamedSignals | None
 
 def _evaluate(ode: ca.Function, out_fn: ca.Function | None, sizes: Sequence[int]) -> ca.Function:
     """``dmeda_eval(t, x, u, p) -> (xdot, y)`` from the user's Functions."""
-    for sym in (ca.SX, ca.MX):
+    kinds: tuple[Any, ...] = (ca.SX, ca.MX)
+    for sym in kinds:
         t = sym.sym("t")
         args = [sym.sym(n, k) for n, k in zip(("x", "u", "p"), sizes)]
         try:
-            xdot = ode(*([t] if ode.n_in() == 4 else []), *args)
-            ys = [] if out_fn is None else out_fn.call([*([t] if out_fn.n_in() == 4 else []), *args])
-            if not isinstance(ys, list):
-                ys = [ys]
+            xdot: Any = ode(*([t] if ode.n_in() == 4 else []), *args)
+            ys: list[Any] = (
+                [] if out_fn is None else list(out_fn.call([*([t] if out_fn.n_in() == 4 else []), *args]))
+            )
         except RuntimeError:
             if sym is ca.MX:
                 raise
@@ -243,14 +244,11 @@ def model_spec(
     out_fn, out_names = _output_names(outputs)
     if out_fn is not None:
         _signature("outputs", out_fn, sizes)
+    given = {"states": states, "inputs": inputs, "parameters": parameters}
     groups = {
-        "states": _entries("states", states if states is not None else carried.get("states"), sizes[0]),
-        "inputs": _entries("inputs", inputs if inputs is not None else carried.get("inputs"), sizes[1]),
-        "parameters": _entries(
-            "parameters", parameters if parameters is not None else carried.get("parameters"), sizes[2]
-        ),
-        "outputs": _entries("outputs", out_names, 0 if out_fn is None else _n_out(out_fn)),
+        g: _entries(g, v if v is not None else carried.get(g), n) for (g, v), n in zip(given.items(), sizes)
     }
+    groups["outputs"] = _entries("outputs", out_names, 0 if out_fn is None else _n_out(out_fn))
     settable = [s.name for g in ("states", "inputs", "parameters") for s, _ in groups[g]]
     start_map = _check_keys("start", start, settable)
     unit_map = _check_keys("units", units, settable + [s.name for s, _ in groups["outputs"]])
