@@ -121,3 +121,44 @@ def test_plant_and_controller_fmus_reproduce_the_native_closed_loop(fmi, tmp_pat
     assert same < 1e-9
     assert 0.5 * bound < diffs[1e-3] <= 1.05 * bound
     assert 1.8 < ratio < 2.2  # first order: the hold, not a modelling difference
+
+
+def test_cli_exports_the_controller_fmu(cli, tmp_path):
+    import json
+
+    from fmpy import read_model_description
+
+    out = tmp_path / "ctrl.fmu"
+    proc = cli(
+        "fmu", "export", "--kind", "controller", "--fmi", "3", "--interface", "cs",
+        "--reference", "line", "--out", str(out), "--json",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    info = json.loads(proc.stdout)
+    assert info["kind"] == "controller" and info["interface"] == "CoSimulation" and info["problems"] == []
+    md = read_model_description(str(out))
+    causality = {v.name: v.causality for v in md.modelVariables}
+    assert all(causality[n] == "input" for n in ("x", "y", "theta", "v", "omega"))
+    assert all(causality[n] == "output" for n in ("tau_r", "tau_l", "z2_v", "z2_omega", "position_error"))
+    assert all(
+        causality[n] == "parameter" for n in ("kx", "ky", "ktheta", "eso_beta1", "eso_beta2", "kv", "komega")
+    )
+    assert "line" in md.description
+
+
+def test_controller_fmu_refuses_a_loop_with_delay(tmp_path):
+    from dmeda_ctrl.errors import FMUInputError
+    from dmeda_ctrl.fmu import export_controller_fmu
+    from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
+
+    loop = closed_loop(reference="line", options=ClosedLoopOptions(delay=0.01))
+    with pytest.raises(FMUInputError, match="no actuation-delay model"):
+        export_controller_fmu(tmp_path / "c.fmu", loop=loop)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_model_and_kind_conflict_exits_2(cli, tmp_path):
+    proc = cli("fmu", "export", "--kind", "model", "--out", str(tmp_path / "m.fmu"))
+    assert proc.returncode == 2 and "--model FILE.py:FUNC goes with --kind model" in proc.stderr
+    proc = cli("fmu", "export", "--kind", "plant", "--model", "x.py:f", "--out", str(tmp_path / "m.fmu"))
+    assert proc.returncode == 2 and not list(tmp_path.iterdir())
