@@ -9,8 +9,10 @@ temporary file and renames it onto the cache entry (atomic on POSIX).  Without a
 (or if compilation fails) the original Function is returned — it runs in CasADi's virtual
 machine, slower but identical — and a :class:`RuntimeWarning` says so.
 
-Cache folder: ``$DMEDA_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/dmeda_ctrl/casadi``
-(default ``~/.cache/dmeda_ctrl/casadi``), else a folder in the system temp directory.
+Cache folder: the ``casadi`` folder of the toolbox's user cache (:mod:`dmeda_ctrl.cache`:
+``$DMEDA_CACHE_DIR/casadi``, else ``$XDG_CACHE_HOME/dmeda_ctrl/casadi``, default
+``~/.cache/dmeda_ctrl/casadi``), capped at ``$DMEDA_CACHE_MAX_BYTES`` with least-recently-used
+eviction; ``dmeda cache info|clear`` shows and empties it.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
+
+from dmeda_ctrl import cache
 
 __all__ = ["CompiledFunction", "compile_function", "cache_dir", "DEFAULT_FLAGS"]
 
@@ -59,22 +63,14 @@ class CompiledFunction:
 
 
 def cache_dir() -> Path:
-    """The folder holding compiled libraries (created if needed)."""
-    env = os.environ.get("DMEDA_CACHE_DIR")
-    if env:
-        base = Path(env)
-    else:
-        xdg = os.environ.get("XDG_CACHE_HOME")
-        base = (Path(xdg) if xdg else Path.home() / ".cache") / "dmeda_ctrl" / "casadi"
-    try:
-        base.mkdir(parents=True, exist_ok=True)
-        if os.access(base, os.W_OK):
-            return base
-    except OSError:
-        pass
-    fallback = Path(tempfile.gettempdir()) / f"dmeda_ctrl_casadi_{os.getuid()}"
-    fallback.mkdir(parents=True, exist_ok=True)
-    return fallback
+    """The folder holding compiled libraries (created if needed).
+
+    Returns
+    -------
+    Path
+        ``dmeda_ctrl.cache.cache_dir("casadi")``.
+    """
+    return cache.cache_dir("casadi")
 
 
 def _compiler() -> str | None:
@@ -136,6 +132,10 @@ def compile_function(
                 first = (proc.stderr.strip().splitlines() or ["?"])[0]
                 return _fallback(f, f"compilation failed: {first}", start)
             os.replace(lib, target)
+        if directory is None:
+            cache.enforce_size_limit("casadi", keep=[target])
+    else:
+        cache.touch(target)  # least-recently-used order of the size cap
     try:
         ext = ca.external(name, str(target))
     except RuntimeError as exc:

@@ -27,8 +27,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from ._numba import njit
 from .astar import cost_to_go, octile_field
 from .grid import GridMap
 

@@ -15,8 +15,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from ._numba import njit
 from .grid import GridMap
 
 __all__ = ["astar_search", "cost_to_go", "octile_field", "SearchResult", "AStarOptions", "AStarPlanner"]

@@ -15,8 +15,8 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from numba import njit
 
+from ._numba import njit
 from .grid import GridMap
 
 __all__ = [

@@ -22,7 +22,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from dmeda_ctrl.options import (
     require_in_range,
@@ -31,6 +30,7 @@ from dmeda_ctrl.options import (
     require_positive,
 )
 
+from ._numba import njit
 from .base import Planner, PlanningProblem, RawPlan, Termination
 from .postprocess import (
     _coords,

@@ -40,6 +40,32 @@ def _register_fixture_module(name: str, path: Path) -> None:
 _register_fixture_module("dmeda_fmu_test_cache", FIXTURES / "fmu" / "fmu_cache.py")
 
 
+@pytest.fixture(scope="session", autouse=True)
+def installed_package() -> Path:
+    """The folder of the :mod:`dmeda_ctrl` under test; with ``DMEDA_TEST_INSTALLED=1`` it must
+    be the installed copy in this interpreter's site-packages (``.ci/test``), not a checkout.
+
+    Session-scoped and automatic, so every xdist worker checks its own imports.
+    """
+    import sysconfig
+
+    import dmeda_ctrl
+    import dmeda_ctrl.models
+
+    package = Path(dmeda_ctrl.__file__).resolve().parent
+    if os.environ.get("DMEDA_TEST_INSTALLED") == "1":
+        site = {Path(sysconfig.get_paths()[k]).resolve() for k in ("purelib", "platlib")}
+        for module in (dmeda_ctrl, dmeda_ctrl.models):
+            where = Path(module.__file__).resolve()
+            if not any(s in where.parents for s in site):
+                pytest.fail(
+                    f"DMEDA_TEST_INSTALLED=1 but {module.__name__} was imported from {where}, "
+                    f"not from site-packages ({', '.join(map(str, sorted(site)))})",
+                    pytrace=False,
+                )
+    return package
+
+
 def run_cli(*args: str, check: bool = False, timeout: float = 600) -> subprocess.CompletedProcess:
     """Run ``dmeda ARGS`` in a subprocess with the current interpreter."""
     env = dict(os.environ, MPLBACKEND="Agg")

@@ -1,6 +1,6 @@
 """Paper Table 1 and Fig. 7 benchmarks for the continuous optimisers (equal evaluation budgets).
 
-Protocol (paper §"optimisation capability", DESIGN.md §6/§8): D = 30, 500 iterations × 50
+Protocol (the paper's §"optimisation capability"): D = 30, 500 iterations × 50
 ants = 25 000 objective evaluations per run for *every* algorithm, 20 runs.  Run r of every
 algorithm on function f uses the same seed (common random numbers), derived from the
 master ``seed``.  Population-based optimisers use 50 individuals (ants, particles, DE
@@ -18,7 +18,6 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -31,12 +30,14 @@ from dmeda_ctrl.options import require_int
 from dmeda_ctrl.termination import Termination
 
 from .paper_values import TABLE1, TABLE1_ALGORITHM_MAP
+from .runner import Executor, Task, progress_default
 
 __all__ = [
     "TABLE1_ALGORITHMS",
     "FIG7_ALGORITHMS",
     "protocol_options",
     "run_seed",
+    "one_run",
     "table1",
     "fig7_convergence",
     "plot_convergence",
@@ -79,8 +80,28 @@ def run_seed(seed: int, function_index: int, run: int) -> int:
     return int(np.random.SeedSequence([int(seed), int(function_index), int(run)]).generate_state(1)[0])
 
 
-def _one_run(task: tuple[str, str, int, int, int, int]) -> dict[str, Any]:
-    algorithm, function, dim, budget, ants, seed = task
+def one_run(algorithm: str, function: str, dim: int, budget: int, ants: int, seed: int) -> dict[str, Any]:
+    """One optimiser run at the protocol's budget (the unit of work of :func:`table1`).
+
+    Parameters
+    ----------
+    algorithm, function : str
+        Optimiser and benchmark function names.
+    dim : int
+        Dimension D.
+    budget : int
+        Objective evaluations (iterations × ants); the run must use exactly this many.
+    ants : int
+        Individuals per iteration (:func:`protocol_options`).
+    seed : int
+        The run's seed (:func:`run_seed`).
+
+    Returns
+    -------
+    dict
+        ``algorithm``, ``function``, ``seed``, ``best``, ``best_true``, ``time_s`` and the
+        ``history`` array (iteration, evaluations, best so far).
+    """
     res = optimizer(algorithm, protocol_options(algorithm, ants)).minimize(
         problem(function, dim), Termination(max_evaluations=budget), seed=seed
     )
@@ -97,11 +118,17 @@ def _one_run(task: tuple[str, str, int, int, int, int]) -> dict[str, Any]:
     }
 
 
-def _map(tasks: list[tuple], workers: int) -> list[dict[str, Any]]:
-    if workers <= 1:
-        return [_one_run(t) for t in tasks]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(_one_run, tasks, chunksize=1))
+_FIELDS = ("algorithm", "function", "dim", "budget", "ants", "seed")
+
+
+def _map(
+    runs: list[tuple[str, str, int, int, int, int]], workers: int, progress: bool | None, description: str
+) -> list[dict[str, Any]]:
+    """:func:`one_run` for every tuple of *runs* (serial or a process pool), with a progress bar."""
+    show = progress_default() if progress is None else bool(progress)
+    tasks = [Task(f"{__name__}:one_run", dict(zip(_FIELDS, r))) for r in runs]
+    with Executor("process" if workers > 1 else "serial", workers, progress=show) as ex:
+        return ex.map(tasks, description)
 
 
 def _stats(values: Sequence[float]) -> dict[str, float]:
@@ -135,6 +162,7 @@ def table1(
     functions: Sequence[str] = ("schwefel12", "quartic"),
     workers: int = 1,
     quick: bool = False,
+    progress: bool | None = None,
 ) -> dict[str, Any]:
     """Paper Table 1 at equal evaluation budgets (budget = iterations × ants per run).
 
@@ -148,6 +176,11 @@ def table1(
     algorithms, functions : sequence of str
     workers : int
         Processes (1 = serial).
+    quick : bool
+        The small protocol above (smoke tests, ``dmeda bench --quick``).
+    progress : bool, optional
+        Show a progress bar over the runs on a terminal; default: as the enclosing
+        ``dmeda bench`` executor (:func:`~dmeda_ctrl.bench.runner.progress_default`).
 
     Returns
     -------
@@ -170,7 +203,7 @@ def table1(
     for a in algorithms:
         optimizer(a, protocol_options(a, s["ants"]))
     t0 = time.perf_counter()
-    out = _map(tasks, workers)
+    out = _map(tasks, workers, progress, "table1")
     wall = time.perf_counter() - t0
     results: dict[str, dict[str, Any]] = {}
     for f in functions:
@@ -215,10 +248,26 @@ def fig7_convergence(
     algorithms: Sequence[str] = FIG7_ALGORITHMS,
     workers: int = 1,
     quick: bool = False,
+    progress: bool | None = None,
 ) -> dict[str, Any]:
     """Fig. 7: best-so-far value vs evaluations (median and quartiles over *runs*).
 
-    Defaults (None): 5 runs, D = 30, 500 iterations, 50 ants (quick: as :func:`table1`).
+    Parameters
+    ----------
+    functions : sequence of str
+        Benchmark functions (paper: Bent Cigar and Discus).
+    runs, dim, iterations, ants : int or None
+        Protocol; None = 5 runs, D = 30, 500 iterations, 50 ants (quick: as :func:`table1`).
+    seed : int
+        Master seed.
+    algorithms : sequence of str
+        Optimisers compared.
+    workers : int
+        Processes (1 = serial).
+    quick : bool
+        The small protocol of :func:`table1`.
+    progress : bool, optional
+        Progress bar on a terminal (default as :func:`table1`).
 
     Returns
     -------
@@ -236,7 +285,7 @@ def fig7_convergence(
         for r in range(s["runs"])
     ]
     t0 = time.perf_counter()
-    out = _map(tasks, require_int("workers", workers, 1))
+    out = _map(tasks, require_int("workers", workers, 1), progress, "fig7")
     grid = np.arange(1, s["iterations"] + 1) * s["ants"]
     curves: dict[str, dict[str, Any]] = {}
     for f in functions:

@@ -16,14 +16,46 @@ import sys
 import zlib
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextvars import ContextVar, Token
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from dmeda_ctrl.errors import BenchmarkError, ConfigError
+from dmeda_ctrl.extras import missing_extra
 
-__all__ = ["Task", "task_seeds", "Executor", "executor", "run_task", "map_tasks", "EXECUTORS"]
+try:
+    from tqdm import tqdm
+except ModuleNotFoundError as exc:  # pip install 'dmeda-ctrl[bench]'
+    raise missing_extra(exc, "bench", "dmeda bench") from None
+
+__all__ = [
+    "Task",
+    "task_seeds",
+    "Executor",
+    "executor",
+    "run_task",
+    "map_tasks",
+    "progress_default",
+    "EXECUTORS",
+]
+
+#: Whether progress bars are wanted, set by an :class:`Executor` used as a context manager so
+#: that pools started inside one of its tasks (Table 1 / Fig. 7 run their own) show theirs too.
+_PROGRESS: ContextVar[bool] = ContextVar("dmeda_bench_progress", default=False)
+
+
+def progress_default() -> bool:
+    """Whether a progress bar is wanted where the caller did not say.
+
+    Returns
+    -------
+    bool
+        True inside ``with Executor(..., progress=True):`` (``dmeda bench`` in a terminal).
+    """
+    return _PROGRESS.get()
+
 
 EXECUTORS = ("serial", "process", "dask")
 
@@ -83,12 +115,16 @@ class Executor:
         self.progress = bool(progress)
         self._client = None
         self._pool: ProcessPoolExecutor | None = None
+        self._tokens: list[Token[bool]] = []
 
     # -- lifecycle ---------------------------------------------------------------
     def __enter__(self) -> Executor:
+        self._tokens.append(_PROGRESS.set(self.progress or _PROGRESS.get()))
         return self
 
     def __exit__(self, *exc: Any) -> None:
+        if self._tokens:
+            _PROGRESS.reset(self._tokens.pop())
         self.close()
 
     def close(self) -> None:
@@ -156,22 +192,15 @@ class Executor:
             bar.close()
 
 
-class _NoBar:
-    def update(self, n: int = 1) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
-def _bar(total: int, description: str, enabled: bool):
-    if not enabled:
-        return _NoBar()
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover
-        return _NoBar()
-    return tqdm(total=total, desc=description, file=sys.stderr, leave=False, disable=not sys.stderr.isatty())
+def _bar(total: int, description: str, enabled: bool) -> tqdm:
+    """A tqdm bar on stderr, shown only when *enabled* and stderr is a terminal."""
+    return tqdm(
+        total=total,
+        desc=description,
+        file=sys.stderr,
+        leave=False,
+        disable=not (enabled and sys.stderr.isatty()),
+    )
 
 
 def executor(

@@ -40,7 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=None,
         metavar="N",
-        help="repeats per experiment (default: the paper's 20; quick: 3)",
+        help="repeats of the repeated experiments, >= 2 (default: the paper's 20, Fig. 7 at most 5; "
+        "with --quick: 2)",
     )
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="master seed (default 0)")
     parser.add_argument(

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.errors import ConfigError
+from dmeda_ctrl.extras import missing_extra
 from dmeda_ctrl.options import require_in_range, require_positive
 
 from .base import Optimizer, Run, register, require_int
@@ -161,7 +162,10 @@ class CMAES(Optimizer):
     Options = CMAESOptions
 
     def _run(self, run: Run) -> None:
-        import cma
+        try:
+            import cma
+        except ModuleNotFoundError as exc:  # pip install 'dmeda-ctrl[bench]'
+            raise missing_extra(exc, "bench", "the cma-es optimiser") from None
 
         o = self.options
         p = run.problem

@@ -24,8 +24,7 @@ Pheromone = a Gaussian model learned from the ants
     ``deposit_max`` so low dimensions stay stable) and λ = ``ants`` — the faster
     pheromone learning is what lets it beat CMA-ES's conservative defaults at a
     25 000-evaluation budget on the paper's D = 30 functions.
-Local and global pheromone update (paper Fig. 3: "update local pheromone ... after all
-ants reach the endpoint, update the global pheromone")
+Local and global pheromone update (paper Fig. 3: "update local pheromone ... after all ants reach the endpoint, update the global pheromone")
     The model ants of an iteration walk in ``groups`` groups (default 3 of ~15 ants);
     each group deposits on the model before the next group samples (local update), and the
     elite archive / DE state / operator shares are updated once per iteration (global

@@ -1,0 +1,232 @@
+"""The user cache (dmeda_ctrl.cache): location rules, size cap with LRU eviction, clearing only
+what the toolbox wrote, numba's cache folder, the casadi compile cache and ``dmeda cache``."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from dmeda_ctrl import cache
+from dmeda_ctrl.errors import ConfigError
+
+KEY = "0123456789abcdef01234567"  # 24 hex digits, as models.compiled names its libraries
+
+
+@pytest.fixture
+def root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A private cache root (``DMEDA_CACHE_DIR``)."""
+    folder = tmp_path / "cache-root"
+    monkeypatch.setenv("DMEDA_CACHE_DIR", str(folder))
+    monkeypatch.delenv("DMEDA_CACHE_MAX_BYTES", raising=False)
+    return folder
+
+
+def _lib(folder: Path, name: str, size: int, age: float) -> Path:
+    """A fake compiled library of *size* bytes last used *age* seconds ago."""
+    path = folder / f"{name}_{KEY}.so"
+    path.write_bytes(b"\0" * size)
+    t = time.time() - age
+    os.utime(path, (t, t))
+    return path
+
+
+def test_root_resolution_order(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("DMEDA_CACHE_DIR", str(tmp_path / "explicit"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache.cache_root() == tmp_path / "explicit"
+    monkeypatch.delenv("DMEDA_CACHE_DIR")
+    assert cache.cache_root() == tmp_path / "xdg" / "dmeda_ctrl"
+    monkeypatch.setenv("XDG_CACHE_HOME", "relative/ignored")  # the XDG spec ignores relative paths
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert cache.cache_root() == tmp_path / "home" / ".cache" / "dmeda_ctrl"
+
+
+def test_root_falls_back_to_temp_when_home_is_not_writable(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    if os.geteuid() == 0:
+        # root may write anywhere; emulate a read-only home through os.access
+        real_access = os.access
+        home = tmp_path / "home"
+        home.mkdir()
+
+        def access(path, mode, **kw):
+            if Path(path) == home:
+                return False
+            return real_access(path, mode, **kw)
+
+        monkeypatch.setattr(cache.os, "access", access)
+    else:
+        home = tmp_path / "home"
+        home.mkdir(mode=0o500)
+    monkeypatch.delenv("DMEDA_CACHE_DIR", raising=False)
+    monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
+    monkeypatch.setenv("HOME", str(home))
+    got = cache.cache_root()
+    assert got.parent == Path(__import__("tempfile").gettempdir())
+    assert got.name.startswith("dmeda_ctrl-cache-")
+
+
+def test_cache_dir_creates_tagged_folders(root: Path) -> None:
+    folder = cache.cache_dir("reference-fmus")
+    assert folder == root / "reference-fmus" and folder.is_dir()
+    for tag in (root / "CACHEDIR.TAG", folder / "CACHEDIR.TAG"):
+        assert tag.read_text().startswith("Signature: 8a477f597d28d172789f06886806bc55")
+    with pytest.raises(ConfigError, match="cache kind must be one of .*did you mean 'casadi'"):
+        cache.cache_dir("casadl")
+
+
+def test_explicit_root_that_cannot_be_created_is_a_config_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("DMEDA_CACHE_DIR", str(blocker / "sub"))
+    with pytest.raises(ConfigError, match="cannot create the cache folder .*DMEDA_CACHE_DIR"):
+        cache.cache_dir("casadi")
+
+
+@pytest.mark.parametrize(("value", "message"), [("lots", "integer number of bytes"), ("-1", ">= 0")])
+def test_bad_max_bytes(monkeypatch: pytest.MonkeyPatch, value: str, message: str) -> None:
+    monkeypatch.setenv("DMEDA_CACHE_MAX_BYTES", value)
+    with pytest.raises(ConfigError, match=f"DMEDA_CACHE_MAX_BYTES must be .*{message}"):
+        cache.cache_max_bytes()
+
+
+def test_size_cap_evicts_least_recently_used_first(root: Path) -> None:
+    folder = cache.cache_dir("casadi")
+    libs = {n: _lib(folder, n, 1000, age) for n, age in (("a", 50), ("b", 40), ("c", 30), ("d", 20))}
+    foreign = folder / "notes.txt"  # not the toolbox's: never counted, never removed
+    foreign.write_bytes(b"x" * 5000)
+    cache.touch(libs["a"])  # a cache hit makes "a" the most recently used
+    removed = cache.enforce_size_limit("casadi", max_bytes=2500)
+    assert removed == [libs["b"], libs["c"]]  # oldest first, until 2000 <= 2500
+    assert sorted(p.name for p in folder.iterdir()) == sorted(
+        ["CACHEDIR.TAG", "notes.txt", libs["a"].name, libs["d"].name]
+    )
+    # the entry in use is kept even when it alone exceeds the cap
+    removed = cache.enforce_size_limit("casadi", max_bytes=0, keep=[libs["d"]])
+    assert removed == [libs["a"]] and libs["d"].exists() and foreign.exists()
+    with pytest.raises(ConfigError, match="has no size cap"):
+        cache.enforce_size_limit("numba")
+
+
+def test_size_cap_from_environment(root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    folder = cache.cache_dir("casadi")
+    old, new = _lib(folder, "old", 600, 10), _lib(folder, "new", 600, 1)
+    monkeypatch.setenv("DMEDA_CACHE_MAX_BYTES", "1000")
+    assert cache.enforce_size_limit("casadi") == [old] and new.exists()
+
+
+def test_clear_removes_only_what_the_toolbox_wrote(root: Path) -> None:
+    casadi = cache.cache_dir("casadi")
+    lib = _lib(casadi, "f", 100, 0)
+    mine = casadi / "my-notes.so"  # name not of the toolbox's form
+    mine.write_text("keep")
+    numba = root / "numba" / "planners_abc"  # created by numba itself (untagged)
+    numba.mkdir(parents=True)
+    (numba / "astar.octile-28.py311.nbi").write_bytes(b"i" * 10)
+    (numba / "astar.octile-28.py311.1.nbc").write_bytes(b"c" * 20)
+    (numba / "readme.txt").write_text("keep")
+    fmus = cache.cache_dir("reference-fmus")  # tagged: all of it is the toolbox's
+    (fmus / "build").mkdir()
+    (fmus / "build" / "BouncingBall.fmu").write_bytes(b"f" * 30)
+
+    info = cache.cache_info().to_dict()
+    by = {e["kind"]: e for e in info["entries"]}
+    assert (by["casadi"]["files"], by["casadi"]["bytes"]) == (1, 100)
+    assert (by["numba"]["files"], by["numba"]["bytes"]) == (2, 30)
+    assert (by["reference-fmus"]["files"], by["reference-fmus"]["bytes"]) == (1, 30)
+    assert info["bytes"] == 160 and by["casadi"]["max_bytes"] == cache.DEFAULT_MAX_BYTES
+
+    res = cache.clear_cache(["numba"])
+    assert (res.files, res.bytes, res.kinds) == (2, 30, ("numba",))
+    assert lib.exists() and (numba / "readme.txt").exists()
+    res = cache.clear_cache()
+    assert (res.files, res.bytes) == (2, 130)
+    assert not lib.exists() and mine.read_text() == "keep"
+    assert (fmus / "CACHEDIR.TAG").exists() and not (fmus / "build").exists()
+    assert cache.clear_cache().files == 0  # idempotent
+
+
+def _env(**extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "DMEDA_CACHE_DIR")}
+    env.update(extra)
+    return env
+
+
+def test_numba_cache_dir_is_set_at_import_unless_the_user_chose(tmp_path: Path) -> None:
+    code = "import os, dmeda_ctrl; print(os.environ['NUMBA_CACHE_DIR'])"
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=_env(DMEDA_CACHE_DIR=str(tmp_path)), capture_output=True, text=True
+    )
+    assert out.stdout.strip() == str(tmp_path / "numba"), out.stderr
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        env=_env(DMEDA_CACHE_DIR=str(tmp_path), NUMBA_CACHE_DIR=str(tmp_path / "mine")),
+        capture_output=True,
+        text=True,
+    )
+    assert out.stdout.strip() == str(tmp_path / "mine"), out.stderr
+
+
+def test_numba_writes_its_cache_into_the_cache_root(tmp_path: Path) -> None:
+    """A cached njit kernel (as the planners' are) lands in <root>/numba, not beside its source."""
+    pytest.importorskip("numba")
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "kernel_mod.py").write_text(
+        "from numba import njit\n\n@njit(cache=True)\ndef twice(x):\n    return 2 * x\n"
+    )
+    code = "import dmeda_ctrl, kernel_mod; print(kernel_mod.twice(21))"
+    root = tmp_path / "root"
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        env=_env(DMEDA_CACHE_DIR=str(root), PYTHONPATH=str(src)),
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0 and out.stdout.strip() == "42", out.stderr
+    assert list((root / "numba").rglob("*.nbi")), "numba wrote no index file into the cache root"
+    assert not list(src.rglob("*.nbi")), "numba wrote its cache beside the source"
+
+
+def test_compile_cache_lives_in_the_root_and_is_capped(root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import casadi as ca
+
+    from dmeda_ctrl.models import compiled
+
+    assert compiled.cache_dir() == root / "casadi"
+    x = ca.SX.sym("x")
+    first = compiled.compile_function(ca.Function("cap_test_a", [x], [x * 2]))
+    if not first.compiled:
+        pytest.skip("no C compiler")
+    assert first.path is not None and first.path.parent == root / "casadi"
+    monkeypatch.setenv("DMEDA_CACHE_MAX_BYTES", "1")  # room for the entry in use only
+    second = compiled.compile_function(ca.Function("cap_test_b", [x], [x * 3]))
+    assert second.path is not None and second.path.exists() and not first.path.exists()
+    assert float(second.function(2.0)) == 6.0
+    again = compiled.compile_function(ca.Function("cap_test_b", [x], [x * 3]))
+    assert again.cached and again.path == second.path
+
+
+def test_cache_command(root: Path, cli) -> None:
+    lib = _lib(cache.cache_dir("casadi"), "f", 64, 0)
+    env_root = str(root)
+    info = cli("cache", "info", "--json", check=True)
+    data = json.loads(info.stdout)
+    assert data["root"] == env_root and data["entries"][0]["files"] == 1
+    assert "casadi" in cli("cache", "info", check=True).stdout
+    cleared = json.loads(cli("cache", "clear", "--kind", "casadi", "--json", check=True).stdout)
+    assert (cleared["files"], cleared["bytes"], cleared["kinds"]) == (1, 64, ["casadi"])
+    assert not lib.exists()
+    bad = cli("cache", "clear", "--kind", "nope")
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+    bad = cli("cache", "info", "--kind", "casadi")
+    assert bad.returncode == 2 and "--kind is an option of 'dmeda cache clear'" in bad.stderr
