@@ -56,7 +56,20 @@ _QUICK = {"runs": 3, "dim": 10, "iterations": 60, "ants": 20}
 
 
 def protocol_options(algorithm: str, ants: int) -> dict[str, Any]:
-    """Options that give *algorithm* ``ants`` individuals per iteration (paper: 50)."""
+    """Options that give *algorithm* ``ants`` individuals per iteration (paper: 50).
+
+    Parameters
+    ----------
+    algorithm : str
+        Optimiser name.
+    ants : int
+        Individuals per iteration.
+
+    Returns
+    -------
+    dict
+        The optimiser's options (empty for CMA-ES: pycma's defaults).
+    """
     key = algorithm.lower()
     if key in ("de-mmaco", "demmaco"):
         return {"ants": ants, "archive": ants}
@@ -76,7 +89,22 @@ def protocol_options(algorithm: str, ants: int) -> dict[str, Any]:
 
 
 def run_seed(seed: int, function_index: int, run: int) -> int:
-    """Seed of run *run* on function number *function_index* (shared by all algorithms)."""
+    """Seed of run *run* on function number *function_index* (shared by all algorithms).
+
+    Parameters
+    ----------
+    seed : int
+        Master seed.
+    function_index : int
+        Position of the function in the protocol.
+    run : int
+        Run number.
+
+    Returns
+    -------
+    int
+        The run's seed (common random numbers across algorithms).
+    """
     return int(np.random.SeedSequence([int(seed), int(function_index), int(run)]).generate_state(1)[0])
 
 
@@ -317,7 +345,15 @@ def fig7_convergence(
 
 
 def plot_convergence(data: dict[str, Any], path: str | os.PathLike) -> None:
-    """Write the Fig. 7 curves of :func:`fig7_convergence` to an image file (log scale)."""
+    """Write the Fig. 7 curves of :func:`fig7_convergence` to an image file (log scale).
+
+    Parameters
+    ----------
+    data : dict
+        What :func:`fig7_convergence` returned.
+    path : path-like
+        Image file (format from the suffix; written atomically).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -342,7 +378,17 @@ def plot_convergence(data: dict[str, Any], path: str | os.PathLike) -> None:
 
 
 def format_table1(data: dict[str, Any]) -> str:
-    """Plain-text Table 1: ours (observed and noise-free) beside the paper's rows."""
+    """Plain-text Table 1: ours (observed and noise-free) beside the paper's rows.
+
+    Parameters
+    ----------
+    data : dict
+        What :func:`table1` returned.
+
+    Returns
+    -------
+    str
+    """
     lines = [
         f"Table 1 (D={data['protocol']['dim']}, {data['protocol']['iterations']} it x "
         f"{data['protocol']['ants']} ants = {data['protocol']['budget']} evals, "
@@ -383,8 +429,27 @@ def write_reports(
     """Run :func:`table1` and :func:`fig7_convergence` and write them into folder *out*.
 
     Files: ``table1.json``, ``table1.txt``, ``fig7.json``, ``fig7.png`` (atomic writes).
-    Returns ``{"files": [...], "table1_mean": {function: {algorithm: mean}}, "ranking_by_mean",
-    "time_s"}`` (the shape of a ``dmeda bench`` / demo stage result).
+
+    Parameters
+    ----------
+    out : path-like
+        Output folder (created if needed).
+    quick : bool
+        The small protocol.
+    seed : int
+        Master seed.
+    workers : int
+        Processes (1 = serial).
+    runs, dim, iterations, ants : int or None
+        Protocol overrides (Fig. 7 uses at most 5 runs).
+    algorithms : sequence of str
+        Optimisers compared.
+
+    Returns
+    -------
+    dict
+        ``{"files": [...], "table1_mean": {function: {algorithm: mean}}, "ranking_by_mean",
+        "time_s"}`` (the shape of a ``dmeda bench`` / demo stage result).
     """
 
     folder = Path(out)

@@ -70,14 +70,40 @@ class Task:
 
 
 def run_task(task: Task) -> Any:
-    """Import and call the task's function (what the workers execute)."""
+    """Import and call the task's function (what the workers execute).
+
+    Parameters
+    ----------
+    task : Task
+        The function name and its keyword arguments.
+
+    Returns
+    -------
+    object
+        What the function returned.
+    """
     module, _, name = task.function.partition(":")
     fn = getattr(importlib.import_module(module), name)
     return fn(**task.kwargs)
 
 
 def task_seeds(master: int, experiment: str, n: int) -> list[int]:
-    """*n* independent 32-bit seeds for *experiment* from the *master* seed (SeedSequence.spawn)."""
+    """*n* independent 32-bit seeds for *experiment* from the *master* seed (SeedSequence.spawn).
+
+    Parameters
+    ----------
+    master : int
+        The master seed (``dmeda bench --seed``), >= 0.
+    experiment : str
+        The experiment's key (its CRC-32 is mixed into the seed sequence).
+    n : int
+        Number of seeds.
+
+    Returns
+    -------
+    list of int
+        The seeds, independent of the worker scheduling.
+    """
     if isinstance(master, bool) or not isinstance(master, (int, np.integer)) or master < 0:
         raise ConfigError(f"seed must be a non-negative integer, got {master!r}")
     key = zlib.crc32(experiment.encode("utf-8"))
@@ -157,7 +183,20 @@ class Executor:
 
     # -- mapping -----------------------------------------------------------------
     def map(self, tasks: Sequence[Task], description: str = "") -> list[Any]:
-        """Run *tasks*; return their results in order (errors propagate)."""
+        """Run *tasks*; return their results in order (errors propagate).
+
+        Parameters
+        ----------
+        tasks : sequence of Task
+            The work.
+        description : str
+            Label of the progress bar.
+
+        Returns
+        -------
+        list
+            One result per task, in task order.
+        """
         tasks = list(tasks)
         if not tasks:
             return []
@@ -206,12 +245,43 @@ def _bar(total: int, description: str, enabled: bool) -> tqdm:
 def executor(
     kind: str = "process", workers: int | None = None, scheduler: Any = None, progress: bool = False
 ) -> Executor:
-    """Factory for :class:`Executor` (``workers`` default: 2, capped at the CPU count)."""
+    """Factory for :class:`Executor` (``workers`` default: 2, capped at the CPU count).
+
+    Parameters
+    ----------
+    kind : {"serial", "process", "dask"}
+        Where tasks run.
+    workers : int, optional
+        Local processes.
+    scheduler : str or distributed.Client, optional
+        dask scheduler (``kind="dask"``).
+    progress : bool
+        Progress bars on a terminal.
+
+    Returns
+    -------
+    Executor
+    """
     if workers is None:
         workers = max(1, min(2, os.cpu_count() or 1))
     return Executor(kind, workers, scheduler, progress)
 
 
 def map_tasks(ex: Executor | None, tasks: Sequence[Task], description: str = "") -> list[Any]:
-    """``ex.map(tasks)`` or a serial run when *ex* is None."""
+    """``ex.map(tasks)`` or a serial run when *ex* is None.
+
+    Parameters
+    ----------
+    ex : Executor or None
+        The executor.
+    tasks : sequence of Task
+        The work.
+    description : str
+        Label of the progress bar.
+
+    Returns
+    -------
+    list
+        One result per task, in task order.
+    """
     return (ex or Executor("serial")).map(tasks, description)
