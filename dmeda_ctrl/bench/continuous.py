@@ -454,15 +454,17 @@ def write_reports(
 
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
-    sizes = {"runs": runs, "dim": dim, "iterations": iterations, "ants": ants}
     t0 = time.perf_counter()
-    t1 = table1(seed=seed, workers=workers, quick=quick, algorithms=algorithms, **sizes)
+    t1 = table1(runs, dim, iterations, ants, seed=seed, workers=workers, quick=quick, algorithms=algorithms)
     f7 = fig7_convergence(
+        runs=None if runs is None else min(runs, 5),
+        dim=dim,
+        iterations=iterations,
+        ants=ants,
         seed=seed,
         workers=workers,
         quick=quick,
         algorithms=algorithms,
-        **{**sizes, "runs": None if runs is None else min(runs, 5)},
     )
     atomic_write_text(folder / "table1.json", dumps_json(t1))
     atomic_write_text(folder / "table1.txt", format_table1(t1) + "\n")
