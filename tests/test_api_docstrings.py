@@ -49,7 +49,6 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.io",
         "dmeda_ctrl.models.benchmark",
         "dmeda_ctrl.models.closed_loop",
-        "dmeda_ctrl.models.compiled",
         "dmeda_ctrl.models.derivation",
         "dmeda_ctrl.models.eso",
         "dmeda_ctrl.models.plant",
