@@ -212,11 +212,42 @@ def _absolute_refs(lines: list[str], module: str) -> None:
         lines[i] = _RELATIVE_REF.sub(absolute, line)
 
 
+#: The design notes outside the repository are not cited in the documentation; docstrings
+#: that still name them get the citation dropped here (``.ci/docs`` fails on any left over).
+_SECTIONS = r"(?:§\s*\d+(?:\s*[-/,]\s*§?\s*\d+)*|section\s+\d+)"
+_NOTES = rf"DESIGN(?:\.md)?\s*{_SECTIONS}"
+_CITATIONS = [
+    (re.compile(rf"\s*\((?:[\w ]+, )?{_NOTES}\)"), ""),  # "(DESIGN.md §3)"
+    (re.compile(rf"(?<=\(){_NOTES}\s*[,;]\s*"), ""),  # "(DESIGN.md §5, paper Eq. 12)"
+    (re.compile(rf"\s*[,;]\s*{_NOTES}(?=\))"), ""),  # "(paper, DESIGN §4)"
+    (re.compile(rf"(?:(?:as corrected in|of|in|default:|follow)\s+)?{_NOTES}\s*(?:/\s*)?"), ""),
+]
+
+
+_TIDY = [
+    (re.compile(r"\s*\(\s*\)"), ""),
+    (re.compile(r"\(:\s*"), "("),
+    (re.compile(r"(?<=\S) +([.,;])"), r"\1"),
+]
+
+
+def _drop_citations(lines: list[str]) -> None:
+    text = "\n".join(lines)
+    if "DESIGN" not in text:
+        return
+    text = re.sub(r"\s*\(DESIGN\b[^)]*\)", "", text)  # "(DESIGN calls q ...)" over lines
+    for pattern, repl in _CITATIONS + _TIDY:
+        text = pattern.sub(repl, text)
+    lines[:] = text.split("\n")
+
+
 def process_docstring(app: Any, what: str, name: str, obj: Any, options: Any, lines: list[str]) -> None:
-    """Escape ``|`` outside grid tables and make relative cross-references absolute."""
+    """Escape ``|`` outside grid tables, make relative cross-references absolute, drop
+    citations of documents outside the repository."""
     module = getattr(obj, "__module__", None) if what != "module" else name
     if not isinstance(module, str):
         module = name.rsplit(".", 1)[0]
+    _drop_citations(lines)
     _escape_pipes(lines)
     _absolute_refs(lines, module)
 
@@ -240,7 +271,7 @@ def readme_sections() -> None:
         marker = f"\n## {title}\n"
         if marker in text:
             body = text.split(marker, 1)[1].split("\n## ", 1)[0].strip() + "\n"
-        _write(folder / f"readme-{slug}.md", body or f"*(The README has no section \"{title}\".)*\n")
+        _write(folder / f"readme-{slug}.md", body or f'*(The README has no section "{title}".)*\n')
 
 
 #: README sections included in the documentation (title -> file slug).
