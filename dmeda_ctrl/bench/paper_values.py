@@ -1,6 +1,6 @@
 """Every number the paper reports in §4 (Table 1, Figs. 7–11, Table 2), for side-by-side reports.
 
-Source: ``seed/paper.txt`` §4.  Table 1 ("Experimental results on two test functions": D = 30,
+Source: the paper's §4.  Table 1 ("Experimental results on two test functions": D = 30,
 500 iterations, 50 ants, 20 runs, MATLAB R2018b) is below.  Figure claims are quoted from the text
 (the figures themselves are not available as data).  Table 2 values are ``(mean, std)``;
 ``significant`` marks the paper's "*" (p < 0.05 against DME-DA).  Note that the paper
