@@ -252,7 +252,15 @@ def process_docstring(app: Any, what: str, name: str, obj: Any, options: Any, li
     _absolute_refs(lines, module)
 
 
+def skip_member(app: Any, what: str, name: str, obj: Any, skip: bool, options: Any) -> bool | None:
+    """Leave type variables out (numpydoc cannot document a ``TypeVar`` as a class)."""
+    import typing
+
+    return True if isinstance(obj, typing.TypeVar) else None
+
+
 def setup(app: Any) -> None:
+    app.connect("autodoc-skip-member", skip_member)
     # numpydoc (priority 500) parses the sections first; this runs on its output
     app.connect("autodoc-process-docstring", process_docstring, priority=600)
 
