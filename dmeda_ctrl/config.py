@@ -78,7 +78,8 @@ class RobotParameters:
     mass : float
         Robot mass m [kg]. Default 20.
     inertia : float
-        Yaw moment of inertia I about the axle midpoint [kg·m²]. Default 0.8.
+        Yaw moment of inertia I_c about the centre of mass [kg·m²]. Default 0.8. (The
+        reduced model's yaw inertia about the axle midpoint is I_c + m d².)
     wheel_radius : float
         Wheel radius r [m]. Default 0.04.
     track_width : float
@@ -91,8 +92,10 @@ class RobotParameters:
     friction_smoothing : float
         Velocity scale v_s of the smooth Coulomb law F_c·tanh(q̇/v_s) [m/s]. Default 0.01.
     com_offset : float
-        Centre-of-mass offset d ahead of the axle [m]. Default 0 (the reduced closed form
-        of §3 holds for d = 0).
+        Centre-of-mass offset d ahead of the axle midpoint, on the body axis [m]. Default 0.
+        A plant parameter: the plant's pose (x, y) stays the axle midpoint and the reduced
+        dynamics get the yaw inertia I_c + m d² and the Coriolis terms of the offset
+        (:mod:`dmeda_ctrl.models.plant`).
     """
 
     mass: float = 20.0
@@ -131,6 +134,7 @@ class RobotParameters:
             *self.friction,
             *self.disturbance,
             self.friction_smoothing,
+            self.com_offset,
         ]
 
     def layout(self) -> Layout:
@@ -143,15 +147,14 @@ class RobotParameters:
         return ROBOT_PARAMETER_LAYOUT.with_defaults(self.as_vector())
 
     @classmethod
-    def from_vector(cls, values: Any, com_offset: float = 0.0) -> RobotParameters:
+    def from_vector(cls, values: Any) -> RobotParameters:
         """Inverse of :meth:`as_vector`.
 
         Parameters
         ----------
         values : array_like
-            A vector in the order of :data:`ROBOT_PARAMETER_LAYOUT`.
-        com_offset : float
-            Centre-of-mass offset (not part of the vector).
+            A vector in the order of :data:`ROBOT_PARAMETER_LAYOUT` (12 entries, the last
+            is ``com_offset``).
 
         Returns
         -------
@@ -166,7 +169,7 @@ class RobotParameters:
             friction=(d["friction_x"], d["friction_y"], d["friction_theta"]),
             disturbance=(d["disturbance_x"], d["disturbance_y"], d["disturbance_theta"]),
             friction_smoothing=d["friction_smoothing"],
-            com_offset=com_offset,
+            com_offset=d["com_offset"],
         )
 
     #: Names of the entries of :meth:`as_vector` (also the plant FMU parameter names).
@@ -178,7 +181,7 @@ ROBOT_PARAMETER_LAYOUT = layout(
     "p",
     [
         ("mass", "kg", "robot mass m", 20.0),
-        ("inertia", "kg.m2", "yaw inertia I", 0.8),
+        ("inertia", "kg.m2", "yaw inertia I_c about the centre of mass", 0.8),
         ("wheel_radius", "m", "wheel radius r", 0.04),
         ("track_width", "m", "distance b between the wheels", 0.25),
         ("friction_x", "N", "Coulomb friction level along x", 2.1),
@@ -188,6 +191,7 @@ ROBOT_PARAMETER_LAYOUT = layout(
         ("disturbance_y", "N", "constant external disturbance along y", 3.3),
         ("disturbance_theta", "N.m", "constant external disturbance torque", 4.5),
         ("friction_smoothing", "m/s", "velocity scale v_s of the tanh friction law", 0.01),
+        ("com_offset", "m", "centre-of-mass offset d ahead of the axle midpoint", 0.0),
     ],
 )
 RobotParameters.PARAMETER_NAMES = ROBOT_PARAMETER_LAYOUT.names

@@ -6,17 +6,32 @@ exogenous disturbance inputs ``w`` (:data:`DISTURBANCE_INPUT_NAMES`, all 0 by de
 an extra generalised force ``(f_x, f_y, f_theta)`` added to the parameter disturbance
 ε_d and an added acceleration ``(a_v, a_omega)`` on each velocity channel.
 
-For d = 0::
+Which point the pose denotes
+----------------------------
+``(x, y)`` is the **axle midpoint** P_0 for every centre-of-mass offset ``d =
+com_offset`` (the CoM lies ``d`` ahead of P_0 on the body axis). With that choice the
+kinematics stay the unicycle's, ``q̇ = (v cos θ, v sin θ, ω)`` (no lateral slip of P_0),
+which is what the Kanayama kinematic law assumes; friction ``F`` and ε act as
+generalised forces on this q. (The derivation, :func:`~.derivation.derive_robot`, also
+supports q at the centre of mass, ``reference_offset=None``.)
+
+Equations (the Lagrange-reduced model ``M̄ V̇ + V̄_m V + F̄ + ε̄ = B̄ τ`` of
+:mod:`.derivation` with ``M̄ = diag(m, I_c + m d²)``, ``V̄_m = m d ω [[0, −1], [1, 0]]``)::
 
     q̇ = (v cos θ, v sin θ, ω)
-    F = F_c ⊙ tanh(q̇ / v_s)
-    m v̇ = (τ_r + τ_l)/r − cos θ (F_x + ε_x) − sin θ (F_y + ε_y) + m a_v
-    I ω̇ = R (τ_r − τ_l)/r − (F_θ + ε_θ) + I a_ω
+    F = F_c ⊙ tanh(q̇ / v_s),   g = F + ε_d + (f_x, f_y, f_θ)
+    v̇ = (τ_r + τ_l)/(r m) − (cos θ g_x + sin θ g_y)/m + d ω² + a_v
+    ω̇ = R (τ_r − τ_l)/(r I_d) − (g_θ + m d ω v)/I_d + a_ω,   I_d = I_c + m d²
+
+``inertia`` is I_c, the yaw inertia about the centre of mass. For ``d = 0`` every extra
+term is an exact floating-point zero (``I_c + m·0·0 = I_c``, ``x + 0 = x``): the
+Function returns bit-for-bit the d = 0 closed form of §3.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -38,6 +53,7 @@ __all__ = [
     "plant_rhs",
     "lumped_disturbance",
     "control_acceleration",
+    "reduced_yaw_inertia",
 ]
 
 #: Plant states: pose of the axle midpoint (group ``pose``) and the velocities (``velocity``).
@@ -87,50 +103,99 @@ PARAMETER_NAMES = PLANT_PARAMETERS.names
 DISTURBANCE_INPUT_NAMES = PLANT_DISTURBANCES.names
 
 
-def _split_parameters(p):
+def _split_parameters(p: Any) -> tuple[Any, ...]:
     q = PLANT_PARAMETERS.split(p)
     fc = ca.vertcat(q["friction_x"], q["friction_y"], q["friction_theta"])
     eps = ca.vertcat(q["disturbance_x"], q["disturbance_y"], q["disturbance_theta"])
     return q["mass"], q["inertia"], q["wheel_radius"], q["track_width"], fc, eps, q["friction_smoothing"]
 
 
-def lumped_disturbance(x, p, w):
-    """Total disturbance x_t = −M̄⁻¹ Sᵀ(F + ε) + a on the (v, ω) channels (§4).
+def reduced_yaw_inertia(p: Any) -> Any:
+    """Yaw inertia about the axle midpoint, ``I_d = I_c + m d²`` (the reduced ``M̄[1, 1]``).
 
     Parameters
     ----------
-    x, p, w : casadi SX/MX
-        State (5), parameters (11) and exogenous inputs (5).
+    p : casadi SX/MX/DM or array_like
+        Plant parameters (:data:`PARAMETER_NAMES`).
+
+    Returns
+    -------
+    casadi expression or float
+        ``inertia + mass · com_offset²`` (exactly ``inertia`` for ``com_offset = 0``).
+    """
+    q = PLANT_PARAMETERS.split(p)
+    return q["inertia"] + q["mass"] * q["com_offset"] * q["com_offset"]
+
+
+def lumped_disturbance(x: Any, p: Any, w: Any) -> Any:
+    """Total disturbance x_t = −M̄⁻¹ (V̄_m V + Sᵀ(F + ε)) + a on the (v, ω) channels (§4).
+
+    Parameters
+    ----------
+    x : casadi SX/MX
+        State (5, :data:`STATE_NAMES`).
+    p : casadi SX/MX
+        Parameters (12, :data:`PARAMETER_NAMES`).
+    w : casadi SX/MX
+        Exogenous inputs (5, :data:`DISTURBANCE_INPUT_NAMES`).
 
     Returns
     -------
     casadi expression (2,)
-        The accelerations the ESO must estimate.
+        The accelerations the ESO must estimate (with ``d ≠ 0`` they include the
+        Coriolis terms ``d ω²`` and ``−m d ω v / I_d``).
     """
-    m, inertia, _r, _b, fc, eps, vs = _split_parameters(p)
+    m, _inertia, _r, _b, fc, eps, vs = _split_parameters(p)
+    d = PLANT_PARAMETERS.split(p)["com_offset"]
+    i_d = reduced_yaw_inertia(p)
     xs, ws = PLANT_STATES.split(x), PLANT_DISTURBANCES.split(w)
     theta, v, omega = xs["theta"], xs["v"], xs["omega"]
     c, s = ca.cos(theta), ca.sin(theta)
     qdot = ca.vertcat(v * c, v * s, omega)
     friction = fc * ca.tanh(qdot / vs)
     gen = friction + eps + ca.vertcat(ws["force_x"], ws["force_y"], ws["force_theta"])
-    xt_v = -(c * gen[0] + s * gen[1]) / m + ws["accel_v"]
-    xt_w = -gen[2] / inertia + ws["accel_omega"]
+    xt_v = -(c * gen[0] + s * gen[1]) / m + d * omega * omega + ws["accel_v"]
+    xt_w = -(gen[2] + m * d * omega * v) / i_d + ws["accel_omega"]
     return ca.vertcat(xt_v, xt_w)
 
 
-def control_acceleration(u, p):
-    """Known control acceleration M̄⁻¹ B̄ τ on (v, ω)."""
-    m, inertia, r, b, *_ = _split_parameters(p)
+def control_acceleration(u: Any, p: Any) -> Any:
+    """Known control acceleration M̄⁻¹ B̄ τ on (v, ω).
+
+    Parameters
+    ----------
+    u : casadi SX/MX/DM
+        Wheel torques (2, :data:`INPUT_NAMES`).
+    p : casadi SX/MX/DM
+        Parameters (12, :data:`PARAMETER_NAMES`).
+
+    Returns
+    -------
+    casadi expression (2,)
+        ``((τ_r + τ_l)/(r m), R (τ_r − τ_l)/(r I_d))``.
+    """
+    m, _inertia, r, b, *_ = _split_parameters(p)
     us = PLANT_INPUTS.split(u)
     half = 0.5 * b
     return ca.vertcat(
-        (us["tau_r"] + us["tau_l"]) / (r * m), half * (us["tau_r"] - us["tau_l"]) / (r * inertia)
+        (us["tau_r"] + us["tau_l"]) / (r * m),
+        half * (us["tau_r"] - us["tau_l"]) / (r * reduced_yaw_inertia(p)),
     )
 
 
-def plant_rhs(x, u, p, w):
-    """Right-hand side ẋ of the reduced plant as a CasADi expression (5,)."""
+def plant_rhs(x: Any, u: Any, p: Any, w: Any) -> Any:
+    """Right-hand side ẋ of the reduced plant as a CasADi expression (5,).
+
+    Parameters
+    ----------
+    x, u, p, w : casadi SX/MX
+        State (5), wheel torques (2), parameters (12) and exogenous inputs (5).
+
+    Returns
+    -------
+    casadi expression (5,)
+        ``(v cos θ, v sin θ, ω, v̇, ω̇)``.
+    """
     xs = PLANT_STATES.split(x)
     theta, v, omega = xs["theta"], xs["v"], xs["omega"]
     acc = control_acceleration(u, p) + lumped_disturbance(x, p, w)
@@ -144,7 +209,7 @@ class PlantModel:
     Attributes
     ----------
     f : casadi.Function
-        ``plant(x[5], u[2], p[11], w[5]) -> xdot[5]``.
+        ``plant(x[5], u[2], p[12], w[5]) -> xdot[5]``.
     disturbance : casadi.Function
         ``lumped_disturbance(x, p, w) -> xt[2]``: the true total disturbance on (v, ω).
     control_acc : casadi.Function
@@ -169,8 +234,22 @@ class PlantModel:
         """Default numeric parameter vector."""
         return np.asarray(self.params.as_vector(), dtype=float)
 
-    def rhs(self, x, u, w=None, p=None) -> np.ndarray:
-        """Evaluate ẋ numerically (NumPy in, NumPy out)."""
+    def rhs(self, x: Any, u: Any, w: Any = None, p: Any = None) -> np.ndarray:
+        """Evaluate ẋ numerically (NumPy in, NumPy out).
+
+        Parameters
+        ----------
+        x, u : array_like
+            State (5) and wheel torques (2).
+        w : array_like, optional
+            Exogenous inputs (default 0).
+        p : array_like, optional
+            Parameters (default :attr:`p0`).
+
+        Returns
+        -------
+        ndarray (5,)
+        """
         w = np.zeros(self.disturbances.size) if w is None else w
         p = self.p0 if p is None else p
         return np.asarray(self.f(x, u, p, w), dtype=float).ravel()
@@ -182,7 +261,12 @@ def plant_model(params: RobotParameters | None = None) -> PlantModel:
     Parameters
     ----------
     params : RobotParameters, optional
-        Numerical defaults; the Functions keep ``p`` symbolic so they stay tunable.
+        Numerical defaults; the Functions keep ``p`` symbolic so they stay tunable
+        (``com_offset`` included).
+
+    Returns
+    -------
+    PlantModel
     """
     params = params or RobotParameters()
     x, u, p, w = PLANT_STATES.sym(), PLANT_INPUTS.sym(), PLANT_PARAMETERS.sym(), PLANT_DISTURBANCES.sym()

@@ -194,12 +194,13 @@ def velocity_controller_model(
 
 
 def nominal_input_matrix(config: Config) -> tuple[np.ndarray, np.ndarray]:
-    """Nominal ``M̄ = diag(m, I)`` and ``B̄ = (1/r)[[1, 1], [R, −R]]`` from *config*.
+    """Nominal ``M̄ = diag(m, I_c + m d²)`` and ``B̄ = (1/r)[[1, 1], [R, −R]]`` from *config*.
 
     Parameters
     ----------
     config : Config
-        Robot parameters (mass ``m``, yaw inertia ``I``, wheel radius ``r``, half track ``R``).
+        Robot parameters (mass ``m``, yaw inertia ``I_c`` about the centre of mass,
+        centre-of-mass offset ``d``, wheel radius ``r``, half track ``R``).
 
     Returns
     -------
@@ -207,7 +208,7 @@ def nominal_input_matrix(config: Config) -> tuple[np.ndarray, np.ndarray]:
         The reduced inertia and input matrices of ``M̄ V̇ = B̄ τ − (friction, disturbance)``.
     """
     rp = config.robot
-    mbar = np.diag([rp.mass, rp.inertia])
+    mbar = np.diag([rp.mass, rp.inertia + rp.mass * rp.com_offset * rp.com_offset])
     bbar = np.array([[1.0, 1.0], [rp.half_track, -rp.half_track]]) / rp.wheel_radius
     return mbar, bbar
 
