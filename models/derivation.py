@@ -1,8 +1,9 @@
 """Symbolic Lagrange derivation of the differential-drive robot (DESIGN.md §3).
 
-Everything here is *derived* with CasADi SX from the kinetic energy, the wheel geometry
-and the no-slip condition; nothing of the known result is typed in except the velocity
-parametrisation ``S(q)`` (whose correctness is checked: ``A S = 0``).
+Everything here is *derived* with CasADi SX by the general
+:class:`~dmeda_ctrl.models.lagrange.LagrangianSystem` from the kinetic energy, the wheel
+geometry and the no-slip condition; nothing of the known result is typed in except the
+velocity parametrisation ``S(q)`` (whose correctness the Lagrange module checks: ``A S = 0``).
 
 Geometry and coordinates
 ------------------------
@@ -11,12 +12,18 @@ The body axis points forward; the wheel axle midpoint is ``P_0``; the centre of 
 coordinates ``q = (x, y, θ)`` locate a reference point ``P`` at distance ``a`` ahead of
 ``P_0`` (``a = reference_offset``, by default ``a = d``: the centre of mass).
 
-Only with ``a = d`` are the constraint row ``A(q) = [−sin θ, cos θ, −d]`` and
-``S(q) = [[cos θ, −d sin θ], [sin θ, d cos θ], [0, 1]]`` of DESIGN §3 consistent: the
-no-slip condition holds at the axle midpoint, and a point ``a`` ahead of it has the
-lateral velocity ``a θ̇``. (DESIGN calls q "the axle midpoint"; that is right for d = 0,
-where all choices coincide. For d ≠ 0 with q at the axle midpoint use
-``reference_offset=0``: then ``A = [−sin θ, cos θ, 0]``, ``M`` is not diagonal and ``V_m ≠ 0``.)
+The default ``a = 0`` puts q at the axle midpoint, the point the plant
+(:mod:`dmeda_ctrl.models.plant`) uses for every d: then ``A = [−sin θ, cos θ, 0]``,
+``S = [[cos θ, 0], [sin θ, 0], [0, 1]]``, ``M`` is not diagonal for d ≠ 0 and ``V_m ≠ 0``.
+``reference_offset=None`` (a = d) puts q at the centre of mass: only then are the
+constraint row ``A(q) = [−sin θ, cos θ, −d]`` and
+``S(q) = [[cos θ, −d sin θ], [sin θ, d cos θ], [0, 1]]`` of the paper's §3 consistent (the
+no-slip condition holds at the axle midpoint, and a point ``a`` ahead of it has the lateral
+velocity ``a θ̇``). The reduced M̄, V̄_m, B̄ are the same for both points; F̄ and ε̄ differ,
+because friction and ε are generalised forces on whichever point q denotes.
+
+``d`` is the ``com_offset`` entry of the parameter vector ``p`` (12 entries,
+:data:`~dmeda_ctrl.models.plant.PARAMETER_NAMES`), so it stays symbolic with ``p``.
 
 Equations
 ---------
@@ -47,14 +54,17 @@ the reduced model is exactly the plant of :mod:`dmeda_ctrl.models.plant`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.config import RobotParameters
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.models.plant import DISTURBANCE_INPUT_NAMES, PARAMETER_NAMES
+from dmeda_ctrl.models.lagrange import LagrangianSystem, MechanicalModel, christoffel_matrix, lagrange_terms
+from dmeda_ctrl.models.plant import PLANT_DISTURBANCES, PLANT_PARAMETERS
 from dmeda_ctrl.options import require_finite
 
 __all__ = [
@@ -65,66 +75,41 @@ __all__ = [
 ]
 
 
-def christoffel_matrix(mass_matrix, q, qdot):
-    """Coriolis/centripetal matrix ``V_m`` of *mass_matrix* (n×n SX in *q*).
-
-    ``V_m[k, j] = Σ_i ½ (∂M_kj/∂q_i + ∂M_ki/∂q_j − ∂M_ij/∂q_k) q̇_i``.
-    """
-    n = q.numel()
-    dm = [ca.jacobian(mass_matrix[:, j], q) for j in range(n)]  # dm[j][k, i] = ∂M_kj/∂q_i
-    vm = ca.SX.zeros(n, n)
-    for k in range(n):
-        for j in range(n):
-            acc = 0
-            for i in range(n):
-                acc += 0.5 * (dm[j][k, i] + dm[i][k, j] - dm[j][i, k]) * qdot[i]
-            vm[k, j] = acc
-    return vm
-
-
-def lagrange_terms(kinetic_energy, q, qdot):
-    """``(M, h)`` with ``d/dt ∂T/∂q̇ − ∂T/∂q = M q̈ + h`` (h = velocity-product terms)."""
-    dT_dqdot = ca.gradient(kinetic_energy, qdot)
-    mass = ca.jacobian(dT_dqdot, qdot)
-    h = ca.mtimes(ca.jacobian(dT_dqdot, q), qdot) - ca.gradient(kinetic_energy, q)
-    return mass, h
-
-
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class DerivedRobotModel:
     """Symbolic robot model: SX expressions plus named CasADi Functions.
 
     Attributes
     ----------
-    com_offset : float or None
-        d (``None``: symbolic, then every Function has an extra input ``d``).
     reference_offset : float or None
         a, the offset of the coordinate point ahead of the axle (``None``: equal to d).
     symbolic_parameters : bool
-        Whether ``p`` (11, :data:`PARAMETER_NAMES`) is a Function input; if False the
-        parameter values are baked in and ``p`` is not an input.
+        Whether ``p`` (12, :data:`~dmeda_ctrl.models.plant.PARAMETER_NAMES`) is a Function
+        input; if False the parameter values are baked in and ``p`` is not an input.
     q, qdot, V, tau, p, w, d : casadi.SX
-        Symbols (``p`` is numeric DM-valued SX when not symbolic; ``d`` likewise).
+        Symbols (``d`` is the ``com_offset`` entry of ``p``; ``p`` is numeric when not
+        symbolic).
     kinetic_energy, M, V_m, B, A, S, S_dot, F, eps : casadi.SX
-        The general model (``V_m`` in terms of ``qdot``).
+        The general model (``V_m`` in terms of ``qdot``; ``eps = ε_d + w[0:3]``).
     M_bar, V_bar, B_bar, F_bar, eps_bar : casadi.SX
         The reduced model in terms of ``V`` (``q̇ = S V`` substituted).
     matrices : casadi.Function
-        ``robot_matrices(q, qdot, [p], [d]) -> (M, V_m, B, A, S)``.
+        ``robot_matrices(q, qdot, [p]) -> (M, V_m, B, A, S)``.
     reduced_matrices : casadi.Function
-        ``reduced_matrices(q, V, [p], [d]) -> (M_bar, V_bar, B_bar, F_bar, eps_bar)``
+        ``reduced_matrices(q, V, [p]) -> (M_bar, V_bar, B_bar, F_bar, eps_bar)``
         (``eps_bar`` from ε_d only).
     reduced : casadi.Function
-        ``reduced_dynamics(q, V, tau, [p], [d], w) -> Vdot`` (``w`` defaults to 0 by name).
+        ``reduced_dynamics(q, V, tau, [p], w) -> Vdot`` (``w`` defaults to 0 by name).
     constrained : casadi.Function
-        ``constrained_dynamics(q, qdot, tau, [p], [d], w) -> (qddot, lam)``: the full
-        model with the constraint multiplier, solved directly (an independent path).
+        ``constrained_dynamics(q, qdot, tau, [p], w) -> (qddot, lam)``: the full model
+        with the constraint multiplier, solved directly (an independent path).
     f : casadi.Function
-        ``derived_plant(x, u, [p], [d], w) -> xdot`` with ``x = (x, y, θ, v, ω)``, the
-        same layout as ``plant_model().f``.
+        ``derived_plant(x, u, [p], w) -> xdot`` with ``x = (x, y, θ, v, ω)``, the same
+        layout as ``plant_model().f`` (and, for ``reference_offset=0``, the same model).
+    mechanical : MechanicalModel
+        The general Lagrange model it was derived with (inputs ``(τ, f_x, f_y, f_θ)``).
     """
 
-    com_offset: float | None
     reference_offset: float | None
     symbolic_parameters: bool
     q: ca.SX
@@ -153,163 +138,153 @@ class DerivedRobotModel:
     reduced: ca.Function
     constrained: ca.Function
     f: ca.Function
+    mechanical: MechanicalModel
 
 
-def _offset(name: str, value):
-    return None if value is None else require_finite(name, value, ModelError)
+def _symbols(names: Sequence[str]) -> ca.SX:
+    return ca.vertcat(*[ca.SX.sym(n) for n in names])
 
 
-def _geometry(q, d, a, half_track):
-    """Points of the body as functions of q: axle midpoint, CoM, right/left contacts."""
-    theta = q[2]
+def _robot_system(q: ca.SX, qdot: ca.SX, V: ca.SX, u: ca.SX, p: ca.SX, a: Any) -> LagrangianSystem:
+    """The robot as a :class:`LagrangianSystem`: T, wheel forces, no-slip constraint, S(q)."""
+    ps = PLANT_PARAMETERS.split(p)
+    d, theta = ps["com_offset"], q[2]
     fwd = ca.vertcat(ca.cos(theta), ca.sin(theta))
     right = ca.vertcat(ca.sin(theta), -ca.cos(theta))
     axle = q[0:2] - a * fwd
     com = axle + d * fwd
-    return axle, com, axle + half_track * right, axle - half_track * right, fwd
-
-
-def derive_robot(
-    com_offset: float | None = 0.0,
-    symbolic_parameters: bool = True,
-    params: RobotParameters | None = None,
-    reference_offset: float | None = None,
-) -> DerivedRobotModel:
-    """Derive the general and the reduced robot model symbolically (Lagrange).
-
-    Parameters
-    ----------
-    com_offset : float or None
-        Centre-of-mass offset d ahead of the axle [m]; ``None`` keeps d symbolic (an
-        extra Function input ``d``).
-    symbolic_parameters : bool
-        Keep the parameter vector ``p`` symbolic (a Function input) or bake in *params*.
-    params : RobotParameters, optional
-        Values used when ``symbolic_parameters`` is False (default parameters otherwise).
-    reference_offset : float or None
-        Offset a of the coordinate point ahead of the axle; ``None`` means a = d (the
-        DESIGN §3 constraint ``[−sin θ, cos θ, −d]``); ``0`` puts q at the axle midpoint.
-
-    Returns
-    -------
-    DerivedRobotModel
-    """
-    d_val = _offset("com_offset", com_offset)
-    a_val = _offset("reference_offset", reference_offset)
-    q, qdot = ca.SX.sym("q", 3), ca.SX.sym("qdot", 3)
-    V, tau = ca.SX.sym("V", 2), ca.SX.sym("tau", 2)
-    w = ca.SX.sym("w", len(DISTURBANCE_INPUT_NAMES))
-    p_sym = ca.SX.sym("p", len(PARAMETER_NAMES))
-    if symbolic_parameters:
-        p = p_sym
-    else:
-        p = ca.SX(np.asarray((params or RobotParameters()).as_vector(), dtype=float))
-    d_sym = ca.SX.sym("d")
-    d = d_sym if d_val is None else ca.SX(d_val)
-    a = d if a_val is None else ca.SX(a_val)
-    m, inertia, r, b = p[0], p[1], p[2], p[3]
-    fc, eps_d, vs = p[4:7], p[7:10], p[10]
-    theta = q[2]
-
-    # kinetic energy and the Lagrange terms
-    axle, com, right_c, left_c, fwd = _geometry(q, d, a, 0.5 * b)
-    com_vel = ca.mtimes(ca.jacobian(com, q), qdot)
-    T = 0.5 * m * ca.dot(com_vel, com_vel) + 0.5 * inertia * qdot[2] ** 2
-    M, _h = lagrange_terms(T, q, qdot)
-    V_m = christoffel_matrix(M, q, qdot)
-
-    # generalised input forces: wheel traction τ/r forward at the contact points
-    B = ca.horzcat(
-        ca.mtimes(ca.jacobian(right_c, q).T, fwd) / r, ca.mtimes(ca.jacobian(left_c, q).T, fwd) / r
-    )
+    half = 0.5 * ps["track_width"]
+    com_vel = ca.jtimes(com, q, qdot)
+    T = 0.5 * ps["mass"] * ca.dot(com_vel, com_vel) + 0.5 * ps["inertia"] * qdot[2] ** 2
+    # generalised forces of the wheel traction τ/r acting forward at the contact points
+    contacts = (axle + half * right, axle - half * right)
+    B = ca.horzcat(*[ca.jacobian(c, q).T @ fwd / ps["wheel_radius"] for c in contacts])
     # no lateral slip of the axle midpoint: n · ṗ_0 = 0 with n = (−sin θ, cos θ)
-    normal = ca.vertcat(-ca.sin(theta), ca.cos(theta))
-    A = ca.mtimes(normal.T, ca.jacobian(axle, q))
+    A = ca.vertcat(-ca.sin(theta), ca.cos(theta)).T @ ca.jacobian(axle, q)
     S = ca.vertcat(
         ca.horzcat(ca.cos(theta), -a * ca.sin(theta)),
         ca.horzcat(ca.sin(theta), a * ca.cos(theta)),
         ca.horzcat(0, 1),
     )
-    S_dot = ca.jacobian(ca.vec(S), q) @ ca.mtimes(S, V)
-    S_dot = ca.reshape(S_dot, 3, 2)
-
-    F = fc * ca.tanh(qdot / vs)
-    eps = eps_d + w[0:3]
-
-    # reduced model: substitute q̇ = S V
-    qdot_v = ca.mtimes(S, V)
-    Mv = ca.substitute(M, qdot, qdot_v)
-    V_m_v = ca.substitute(V_m, qdot, qdot_v)
-    F_v = ca.substitute(F, qdot, qdot_v)
-    M_bar = S.T @ Mv @ S
-    V_bar = S.T @ (Mv @ S_dot + V_m_v @ S)
-    B_bar = S.T @ B
-    F_bar = S.T @ F_v
-    eps_bar = S.T @ eps
-    rhs = B_bar @ tau - V_bar @ V - F_bar - eps_bar
-    Vdot = ca.solve(M_bar, rhs) + w[3:5]
-
-    # full constrained model: [M −Aᵀ; A 0] [q̈; λ] = [Bτ − V_m q̇ − F − ε; −Ȧ q̇]
-    A_dot_qdot = ca.mtimes(ca.jacobian(ca.mtimes(A, qdot), q), qdot)
-    kkt = ca.blockcat([[M, -A.T], [A, ca.SX.zeros(1, 1)]])
-    # added accelerations a_v, a_ω enter as the generalised force M S a (Sᵀ M S a = M̄ a)
-    accel_force = M @ S @ w[3:5]
-    kkt_rhs = ca.vertcat(B @ tau - V_m @ qdot - F - eps + accel_force, -A_dot_qdot)
-    sol = ca.solve(kkt, kkt_rhs)
-    qddot, lam = sol[0:3], sol[3]
-
-    x = ca.SX.sym("x", 5)
-    xdot = ca.vertcat(
-        ca.mtimes(ca.substitute(S, q, x[0:3]), x[3:5]),
-        ca.substitute(ca.substitute(Vdot, q, x[0:3]), V, x[3:5]),
+    fc = ca.vertcat(ps["friction_x"], ps["friction_y"], ps["friction_theta"])
+    eps_d = ca.vertcat(ps["disturbance_x"], ps["disturbance_y"], ps["disturbance_theta"])
+    return LagrangianSystem(
+        q,
+        qdot,
+        T,
+        inputs=u,
+        input_map=ca.horzcat(B, -ca.SX.eye(3)),  # (τ, extra generalised disturbance force)
+        constraints=A,
+        parameters=(p, PLANT_PARAMETERS),
+        forces=-(fc * ca.tanh(qdot / ps["friction_smoothing"]) + eps_d),
+        null_space=S,
+        reduced_velocities=V,
     )
-    extra = ([p_sym] if symbolic_parameters else []) + ([d_sym] if d_val is None else [])
-    extra_names = (["p"] if symbolic_parameters else []) + (["d"] if d_val is None else [])
 
-    def fn(name, ins, in_names, outs, out_names, with_w=False):
-        ins = list(ins) + extra + ([w] if with_w else [])
-        in_names = in_names + extra_names + (["w"] if with_w else [])
-        opts = {"default_in": [0.0] * len(ins)} if with_w else {}
-        return ca.Function(name, ins, outs, in_names, out_names, opts)
 
+def derive_robot(
+    params: RobotParameters | None = None,
+    symbolic_parameters: bool = True,
+    reference_offset: float | None = 0.0,
+) -> DerivedRobotModel:
+    """Derive the general and the reduced robot model symbolically (Lagrange).
+
+    Parameters
+    ----------
+    params : RobotParameters, optional
+        Values baked in when ``symbolic_parameters`` is False (default parameters).
+    symbolic_parameters : bool
+        Keep the parameter vector ``p`` (with ``com_offset``) a Function input.
+    reference_offset : float or None
+        Offset a of the coordinate point ahead of the axle midpoint: ``0`` (default) is
+        the axle midpoint, as in the plant; ``None`` means a = d (the centre of mass, the
+        paper's A and S).
+
+    Returns
+    -------
+    DerivedRobotModel
+    """
+    if reference_offset is not None and not isinstance(reference_offset, (int, float, np.floating)):
+        raise ModelError(f"reference_offset must be a number or None, got {reference_offset!r}")
+    a_val = (
+        None if reference_offset is None else require_finite("reference_offset", reference_offset, ModelError)
+    )
+    values = np.asarray((params or RobotParameters()).as_vector(), dtype=float)
+    q, qdot = _symbols(("x", "y", "theta")), _symbols(("dx", "dy", "dtheta"))
+    V, tau = _symbols(("v", "omega")), _symbols(("tau_r", "tau_l"))
+    w, p = _symbols(PLANT_DISTURBANCES.names), _symbols(PLANT_PARAMETERS.names)
+    d = PLANT_PARAMETERS.split(p)["com_offset"]
+    mech = _robot_system(q, qdot, V, ca.vertcat(tau, w[0:3]), p, d if a_val is None else a_val).derive()
+    ps = PLANT_PARAMETERS.split(p)
+    fc = ca.vertcat(ps["friction_x"], ps["friction_y"], ps["friction_theta"])
+    eps_d = ca.vertcat(ps["disturbance_x"], ps["disturbance_y"], ps["disturbance_theta"])
+    S = mech.S
+    F = fc * ca.tanh(qdot / ps["friction_smoothing"])
+    F_bar = S.T @ ca.substitute(F, qdot, S @ V)
+    Vdot = mech.nu_dot + w[3:5]  # added accelerations act on V̇ directly
+    # ... and enter the full model as the generalised force M S a (Sᵀ M S a = M̄ a)
+    qddot, lam = mech.constrained_solution(mech.M @ S @ w[3:5])
+    fn = _function_factory(p, None if symbolic_parameters else values, w)
+    x = ca.vertcat(q, V)
     return DerivedRobotModel(
-        com_offset=d_val,
         reference_offset=a_val,
         symbolic_parameters=bool(symbolic_parameters),
         q=q,
         qdot=qdot,
         V=V,
         tau=tau,
-        p=p,
+        p=p if symbolic_parameters else ca.SX(values),
         w=w,
-        d=d,
-        kinetic_energy=T,
-        M=M,
-        V_m=V_m,
-        B=B,
-        A=A,
+        d=d if symbolic_parameters else ca.SX(values[PLANT_PARAMETERS.index("com_offset")]),
+        kinetic_energy=mech.kinetic,
+        M=mech.M,
+        V_m=mech.C,
+        B=mech.B[:, 0:2],
+        A=mech.A,
         S=S,
-        S_dot=S_dot,
+        S_dot=mech.S_dot,
         F=F,
-        eps=eps,
-        M_bar=M_bar,
-        V_bar=V_bar,
-        B_bar=B_bar,
+        eps=eps_d + w[0:3],
+        M_bar=mech.M_bar,
+        V_bar=mech.C_bar,
+        B_bar=mech.B_bar[:, 0:2],
         F_bar=F_bar,
-        eps_bar=eps_bar,
+        eps_bar=S.T @ (eps_d + w[0:3]),
         matrices=fn(
-            "robot_matrices", [q, qdot], ["q", "qdot"], [M, V_m, B, A, S], ["M", "V_m", "B", "A", "S"]
+            "robot_matrices", [q, qdot], [mech.M, mech.C, mech.B[:, 0:2], mech.A, S], "q qdot -> M V_m B A S"
         ),
         reduced_matrices=fn(
             "reduced_matrices",
             [q, V],
-            ["q", "V"],
-            [M_bar, V_bar, B_bar, F_bar, ca.substitute(eps_bar, w, ca.SX.zeros(5))],
-            ["M_bar", "V_bar", "B_bar", "F_bar", "eps_bar"],
+            [mech.M_bar, mech.C_bar, mech.B_bar[:, 0:2], F_bar, S.T @ eps_d],
+            "q V -> M_bar V_bar B_bar F_bar eps_bar",
         ),
-        reduced=fn("reduced_dynamics", [q, V, tau], ["q", "V", "tau"], [Vdot], ["Vdot"], True),
+        reduced=fn("reduced_dynamics", [q, V, tau], [Vdot], "q V tau -> Vdot", with_w=True),
         constrained=fn(
-            "constrained_dynamics", [q, qdot, tau], ["q", "qdot", "tau"], [qddot, lam], ["qddot", "lam"], True
+            "constrained_dynamics", [q, qdot, tau], [qddot, lam], "q qdot tau -> qddot lam", with_w=True
         ),
-        f=fn("derived_plant", [x, tau], ["x", "u"], [xdot], ["xdot"], True),
+        f=fn("derived_plant", [x, tau], [ca.vertcat(S @ V, Vdot)], "x u -> xdot", with_w=True),
+        mechanical=mech,
     )
+
+
+def _function_factory(p: ca.SX, values: np.ndarray | None, w: ca.SX) -> Any:
+    """``fn(name, ins, outs, names, with_w)``: a named Function with ``p`` (or its values) and ``w``.
+
+    *names* is ``"in1 in2 -> out1 out2"``; ``p`` (symbolic parameters) and ``w`` (with a
+    default of 0) are appended to the inputs.
+    """
+
+    def fn(name: str, ins: list[ca.SX], outs: list[ca.SX], names: str, with_w: bool = False) -> ca.Function:
+        in_part, out_part = names.split("->")
+        in_names = in_part.split()
+        if values is None:
+            ins, in_names = [*ins, p], [*in_names, "p"]
+        else:
+            outs = [ca.substitute(o, p, ca.SX(values)) for o in outs]
+        if with_w:
+            ins, in_names = [*ins, w], [*in_names, "w"]
+        opts = {"default_in": [0.0] * len(ins)} if with_w else {}
+        return ca.Function(name, ins, outs, in_names, out_part.split(), opts)
+
+    return fn
