@@ -498,9 +498,9 @@ class LagrangianSystem:
         known = ca.vertcat(self.q, self.dq, self.u)
         free = {a: [s for s in syms if not _contains(known, s)] for a, syms in _free_symbols(exprs).items()}
         self.p, self.parameter_layout = _parameters(parameters, free)
+        self._check_names()
         self._check_symbols(exprs)
         self.units = dict(units or {})
-        self._check_names()
 
     # ------------------------------------------------------------------ pieces
     def _input_force(self, input_map: Any) -> ca.SX:

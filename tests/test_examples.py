@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from examples import fmu_cosim, observer_study, plan_and_track
+from examples import fmu_cosim, observer_study, plan_and_track, two_link_arm
 
 
 def test_plan_and_track(tmp_path):
@@ -28,3 +28,10 @@ def test_observer_study(tmp_path):
 def test_fmu_cosim(tmp_path):
     out = fmu_cosim.main(tmp_path, duration=2.0)
     assert out["max_position_difference_m"] < 1e-8  # stage coupling equals native RK4
+
+
+def test_two_link_arm(tmp_path):
+    out = two_link_arm.main(tmp_path, samples=30)
+    # derived M, C, G vs the textbook closed form: relative 1e-12
+    assert max(out["max_relative_difference"].values()) < 1e-12
+    assert out["states"] == ["q1", "q2", "dq1", "dq2"] and (tmp_path / "arm.json").is_file()
