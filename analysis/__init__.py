@@ -2,7 +2,7 @@
 
 Modules
 -------
-linearise      exact CasADi linearisation of named Functions -> control.StateSpace
+linearisation  exact CasADi linearisation of named Functions -> control.StateSpace
 error_models   tracking-error LTI models (kinematic loop; full loop with velocity dynamics + ESO)
 stability      eigenvalues, damping, time scales, Lyapunov certificate
 loops          velocity loops broken at the plant input: margins, S, T, peaks, bandwidths
@@ -12,9 +12,11 @@ frequency      frequency responses and the report's figures
 report         the self-contained HTML report and the demo stage
 
 The most used functions are importable from here (loaded lazily, so importing
-``dmeda_ctrl.bench`` does not pull in python-control). ``linearise`` and
-``stability`` are also module names: import those functions from their modules
-(``from dmeda_ctrl.analysis.linearise import linearise``).
+``dmeda_ctrl.bench`` does not pull in python-control), among them
+``dmeda_ctrl.analysis.linearise(ode, x0, u0, p0)`` (any model -> named
+``control.StateSpace``), ``stability_margins`` and ``StabilityResult``. ``stability`` is
+also a module name: import that function from its module
+(``from dmeda_ctrl.analysis.stability import stability``).
 """
 
 from __future__ import annotations
@@ -22,8 +24,10 @@ from __future__ import annotations
 from dmeda_ctrl._lazy import lazy_exports
 
 _EXPORTS = {
-    "linearise_along": "linearise",
-    "LinearisationResult": "linearise",
+    "linearise": "linearisation",
+    "linearise_function": "linearisation",
+    "linearise_along": "linearisation",
+    "LinearisationResult": "linearisation",
     "kinematic_error_model": "error_models",
     "tracking_error_model": "error_models",
     "StabilityResult": "stability",

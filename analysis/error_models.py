@@ -36,7 +36,7 @@ from dmeda_ctrl.config import Config, ESOGains, KinematicGains, default_config
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.options import require_finite
 
-from .linearise import LinearisationResult, linearise
+from .linearisation import LinearisationResult, linearise_function
 
 __all__ = [
     "ERROR_STATE_NAMES",
@@ -118,7 +118,7 @@ def kinematic_error_model(
         Reference heading θ_r (the model does not depend on it; kept for checks).
     """
     f = kinematic_error_function(gains, v_ref, omega_ref, heading)
-    return linearise(
+    return linearise_function(
         f,
         {"e": np.zeros(3), "dV": np.zeros(2)},
         states="e",
@@ -270,7 +270,7 @@ def tracking_error_model(
     from dmeda_ctrl.models.plant import DISTURBANCE_INPUT_NAMES
 
     loop = tracking_error_loop(config, v_ref, omega_ref, heading, eso, controller)
-    lin = linearise(
+    lin = linearise_function(
         loop.f,
         {"x": loop.x0, "w": np.zeros(5)},
         states="x",

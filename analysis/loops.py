@@ -32,8 +32,8 @@ from dmeda_ctrl.errors import AnalysisError
 
 from .error_models import tracking_error_loop
 from .frequency import evaluate
-from .linearise import linearise
-from .stability import StabilityResult, stability
+from .linearisation import linearise_function
+from .stability import StabilityResult, delay_margin, stability
 
 __all__ = [
     "ChannelLoop",
@@ -76,18 +76,6 @@ def peak_gain(sys, omega: np.ndarray) -> tuple[float, float]:
         if -res.fun > mag[k]:
             return float(-res.fun), float(10**res.x)
     return float(mag[k]), float(omega[k])
-
-
-def delay_margin(loop) -> float:
-    """Smallest extra loop delay [s] that destabilises the loop: min over gain crossovers of PM/ω_gc."""
-    import control
-
-    _gm, pm, _sm, _wpc, wgc, _wms = control.stability_margins(loop, returnall=True, epsw=_EPSW)
-    best = math.inf
-    for p, w in zip(np.atleast_1d(pm), np.atleast_1d(wgc)):
-        if np.isfinite(p) and np.isfinite(w) and w > 0:
-            best = min(best, math.radians(p % 360.0) / w)
-    return best
 
 
 def _reduce(sys, tol: float = 1e-9):
@@ -349,7 +337,7 @@ def loop_analysis(
     config = config or default_config()
     gains = eso or config.eso
     loop = tracking_error_loop(config, v_ref, omega_ref, heading, gains, outer_loop=outer_loop)
-    lin = linearise(
+    lin = linearise_function(
         loop.open_f,
         {"x": loop.x0, "tau_p": np.zeros(2), "w": np.zeros(5)},
         states="x",

@@ -1,7 +1,7 @@
-"""Stability of linear(ised) models: eigenvalues, damping, time scales, Lyapunov check.
+"""Stability of linear(ised) models: eigenvalues, damping, time scales, Lyapunov check, margins.
 
-:func:`stability` takes a state matrix (or a :class:`~.linearise.LinearisationResult`, a
-``control.StateSpace``) and returns a :class:`StabilityResult` with, per eigenvalue
+:func:`stability` takes a state matrix (or a :class:`~.linearisation.LinearisationResult`, a
+``control.StateSpace`` such as :func:`~.linearisation.linearise` returns) and returns a :class:`StabilityResult` with, per eigenvalue
 λ = σ + jω_d: natural frequency |λ|, damping ratio −σ/|λ|, time constant −1/σ, and the
 verdict (``"stable"`` if every σ < −tol, ``"marginal"`` if the largest σ is within tol of
 0, else ``"unstable"``).  The 2 % settling estimate is 4/|σ_max| (dominant pole).
@@ -9,6 +9,12 @@ verdict (``"stable"`` if every σ < −tol, ``"marginal"`` if the largest σ is 
 :func:`lyapunov_check` solves AᵀP + PA = −Q (``scipy.linalg.solve_continuous_lyapunov``)
 and reports whether P is symmetric positive definite — an independent certificate of
 asymptotic stability for a Hurwitz A (it fails, correctly, for non-Hurwitz A).
+
+:func:`stability_margins` reads the classical margins of any SISO loop transfer function
+L (a ``control.StateSpace`` or ``TransferFunction``, negative feedback ``u = −L e``): gain
+and phase margin, crossovers, the delay margin PM/ω_gc, the stability margin 1/Ms and the
+number of open-loop right-half-plane poles (with a tolerance relative to the pole scale, so
+a numerically split double integrator at ±1e-9 is not counted).
 """
 
 from __future__ import annotations
@@ -22,11 +28,37 @@ import scipy.linalg
 
 from dmeda_ctrl.errors import AnalysisError
 
-__all__ = ["StabilityResult", "LyapunovResult", "stability", "lyapunov_check", "state_matrix"]
+__all__ = [
+    "StabilityResult",
+    "LyapunovResult",
+    "MarginResult",
+    "stability",
+    "lyapunov_check",
+    "state_matrix",
+    "stability_margins",
+    "delay_margin",
+    "rhp_pole_count",
+]
+
+#: Frequencies below this [rad/s] count as static gain in the margin computation: integral
+#: action makes L ~ K/s² at low frequency (phase → −180° as ω → 0), which would otherwise be
+#: reported as a spurious phase crossover at ω ≈ 0.
+MARGIN_EPSW = 1e-3
 
 
 def state_matrix(model: Any) -> np.ndarray:
-    """The A matrix of *model*: an array, a LinearisationResult or a control.StateSpace."""
+    """The A matrix of *model*: an array, a LinearisationResult or a control.StateSpace.
+
+    Parameters
+    ----------
+    model : array_like, LinearisationResult or control.StateSpace
+        Source of A.
+
+    Returns
+    -------
+    ndarray
+        The square, finite state matrix.
+    """
     A = getattr(model, "A", model)
     try:
         A = np.asarray(A, dtype=float)
@@ -61,7 +93,12 @@ class LyapunovResult:
     residual: float
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form (without P)."""
+        """Plain-dict form (without P).
+
+        Returns
+        -------
+        dict
+        """
         return {
             "min_eigenvalue_P": self.min_eigenvalue,
             "certified": self.certified,
@@ -70,7 +107,19 @@ class LyapunovResult:
 
 
 def lyapunov_check(A: Any, Q: np.ndarray | None = None) -> LyapunovResult:
-    """Try to certify stability of ẋ = Ax with a quadratic Lyapunov function."""
+    """Try to certify stability of ẋ = Ax with a quadratic Lyapunov function.
+
+    Parameters
+    ----------
+    A : array_like or model
+        State matrix (or a model it is read from, :func:`state_matrix`).
+    Q : ndarray, optional
+        Positive-definite right-hand side (default I).
+
+    Returns
+    -------
+    LyapunovResult
+    """
     A = state_matrix(A)
     n = A.shape[0]
     Q = np.eye(n) if Q is None else np.asarray(Q, dtype=float)
@@ -132,7 +181,12 @@ class StabilityResult:
         return self.verdict == "stable"
 
     def modes(self) -> list[dict[str, float]]:
-        """One row per eigenvalue (for tables)."""
+        """One row per eigenvalue (for tables).
+
+        Returns
+        -------
+        list of dict
+        """
         return [
             {
                 "real": float(l.real),
@@ -147,7 +201,12 @@ class StabilityResult:
         ]
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form."""
+        """Plain-dict form.
+
+        Returns
+        -------
+        dict
+        """
         out = {
             "stable": self.stable,
             "verdict": self.verdict,
@@ -175,6 +234,12 @@ def stability(model: Any, tol: float = 1e-9, lyapunov: bool = True) -> Stability
         Eigenvalues with |Re λ| <= tol·max(1, ‖A‖) count as on the imaginary axis.
     lyapunov : bool
         Also compute the Lyapunov certificate (:func:`lyapunov_check`).
+
+    Returns
+    -------
+    StabilityResult
+        With the state names of a named model (``state_names`` or python-control's
+        ``state_labels``).
     """
     A = state_matrix(model)
     if A.shape[0] == 0:
@@ -202,7 +267,7 @@ def stability(model: Any, tol: float = 1e-9, lyapunov: bool = True) -> Stability
         lyap = lyapunov_check(A)
     else:  # no quadratic Lyapunov function exists for a non-Hurwitz A
         lyap = LyapunovResult(P=None, min_eigenvalue=math.nan, certified=False, residual=math.inf)
-    names = tuple(getattr(model, "state_names", ()) or ())
+    names = tuple(getattr(model, "state_names", ()) or getattr(model, "state_labels", ()) or ())
     return StabilityResult(
         eigenvalues=ev,
         natural_frequencies=mag,
@@ -214,4 +279,186 @@ def stability(model: Any, tol: float = 1e-9, lyapunov: bool = True) -> Stability
         min_damping=min_damping,
         lyapunov=lyap,
         state_names=names,
+    )
+
+
+def rhp_pole_count(poles: Any, scale: float | None = None, rtol: float = 1e-7) -> int:
+    """Number of poles with ``Re p > rtol · scale`` (open right half plane).
+
+    Parameters
+    ----------
+    poles : array_like of complex
+        The poles.
+    scale : float, optional
+        Magnitude scale (default ``max(1, max |p|)``), so that the tolerance follows the
+        loop's time scales.
+    rtol : float
+        Relative tolerance.
+
+    Returns
+    -------
+    int
+    """
+    p = np.asarray(poles, dtype=complex).ravel()
+    if p.size == 0:
+        return 0
+    ref = max(1.0, float(np.abs(p).max())) if scale is None else float(scale)
+    return int(np.sum(p.real > rtol * ref))
+
+
+def delay_margin(loop: Any, epsw: float = MARGIN_EPSW) -> float:
+    """Smallest extra loop delay [s] that destabilises the loop: min over gain crossovers of PM/ω_gc.
+
+    Parameters
+    ----------
+    loop : control.StateSpace or control.TransferFunction
+        SISO loop transfer function (negative feedback).
+    epsw : float
+        Frequencies below this count as static gain.
+
+    Returns
+    -------
+    float
+        The delay margin (``inf`` without a gain crossover).
+    """
+    import control
+
+    _gm, pm, _sm, _wpc, wgc, _wms = control.stability_margins(loop, returnall=True, epsw=epsw)
+    best = math.inf
+    for p, w in zip(np.atleast_1d(pm), np.atleast_1d(wgc)):
+        if np.isfinite(p) and np.isfinite(w) and w > 0:
+            best = min(best, math.radians(p % 360.0) / w)
+    return best
+
+
+@dataclass(frozen=True)
+class MarginResult:
+    """Classical margins of one SISO loop.
+
+    Attributes
+    ----------
+    gain_margin : float
+        Factor (``inf`` if the phase never crosses −180° above ``epsw``).
+    phase_margin_deg : float
+        Phase margin [deg] (``inf`` without a gain crossover).
+    gain_crossover_rad_s, phase_crossover_rad_s : float
+        Crossover frequencies (NaN if absent).
+    delay_margin_s : float
+        Extra pure delay the loop tolerates [s].
+    stability_margin : float
+        Smallest distance of L(jω) to −1 (= 1/Ms).
+    open_loop_rhp_poles : int
+        Poles of L in the open right half plane (then read the margins with the Nyquist
+        criterion: a negative phase margin does not by itself mean instability).
+    closed_loop_stable : bool
+        Whether the loop closed with unit negative feedback is stable (its poles).
+    input, output : str
+        Names of the loop's input and output signal.
+    """
+
+    gain_margin: float
+    phase_margin_deg: float
+    gain_crossover_rad_s: float
+    phase_crossover_rad_s: float
+    delay_margin_s: float
+    stability_margin: float
+    open_loop_rhp_poles: int
+    closed_loop_stable: bool
+    input: str = ""
+    output: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-dict form.
+
+        Returns
+        -------
+        dict
+        """
+        gm = self.gain_margin
+        return {
+            "input": self.input,
+            "output": self.output,
+            "gain_margin": gm,
+            "gain_margin_db": 20 * math.log10(gm) if np.isfinite(gm) and gm > 0 else None,
+            "phase_margin_deg": self.phase_margin_deg,
+            "gain_crossover_rad_s": self.gain_crossover_rad_s,
+            "phase_crossover_rad_s": self.phase_crossover_rad_s,
+            "delay_margin_s": self.delay_margin_s,
+            "stability_margin": self.stability_margin,
+            "open_loop_rhp_poles": self.open_loop_rhp_poles,
+            "closed_loop_stable": self.closed_loop_stable,
+        }
+
+
+def _siso(loop: Any, input: str | int | None, output: str | int | None) -> Any:
+    import control
+
+    if not isinstance(loop, (control.StateSpace, control.TransferFunction)):
+        raise AnalysisError(
+            f"stability_margins needs a control.StateSpace or TransferFunction, got {type(loop).__name__}"
+        )
+
+    def pick(key: str | int | None, labels: list[str], what: str) -> int:
+        if key is None:
+            if len(labels) != 1:
+                raise AnalysisError(f"the loop has {len(labels)} {what}s ({', '.join(labels)}): name one")
+            return 0
+        if isinstance(key, str):
+            if key not in labels:
+                raise AnalysisError(f"no {what} {key!r}; {what}s are {', '.join(labels)}")
+            return labels.index(key)
+        if not 0 <= int(key) < len(labels):
+            raise AnalysisError(f"{what} index {key} out of range (0..{len(labels) - 1})")
+        return int(key)
+
+    i = pick(input, list(loop.input_labels), "input")
+    o = pick(output, list(loop.output_labels), "output")
+    return loop[o, i], loop.input_labels[i], loop.output_labels[o]
+
+
+def stability_margins(
+    loop: Any, input: str | int | None = None, output: str | int | None = None, epsw: float = MARGIN_EPSW
+) -> MarginResult:
+    """Gain, phase, delay and stability margins of a SISO loop transfer function.
+
+    Parameters
+    ----------
+    loop : control.StateSpace or control.TransferFunction
+        Loop transfer function L (negative-feedback convention: the loop closes as
+        ``L/(1 + L)``). A MIMO system is reduced to the channel ``(output, input)``.
+    input, output : str or int, optional
+        Channel of a MIMO *loop* (names as in ``input_labels``/``output_labels``).
+    epsw : float
+        Frequencies below this [rad/s] count as static gain (see :data:`MARGIN_EPSW`).
+
+    Returns
+    -------
+    MarginResult
+
+    Raises
+    ------
+    AnalysisError
+        Not a python-control system, or an unknown / ambiguous channel.
+    """
+    import control
+
+    siso, iname, oname = _siso(loop, input, output)
+    gm, pm, sm, wpc, wgc, _wms = control.stability_margins(siso, epsw=epsw)
+    ss = control.ss(siso)
+    closed = control.feedback(ss, 1)
+    cl_poles = np.linalg.eigvals(closed.A) if closed.A.size else np.zeros(0)
+    scale = max(1.0, float(np.abs(cl_poles).max(initial=0.0)))
+    return MarginResult(
+        gain_margin=float(gm),
+        phase_margin_deg=float(pm),
+        gain_crossover_rad_s=float(wgc),
+        phase_crossover_rad_s=float(wpc),
+        delay_margin_s=delay_margin(siso, epsw),
+        stability_margin=float(sm),
+        open_loop_rhp_poles=rhp_pole_count(np.linalg.eigvals(ss.A) if ss.A.size else [], None),
+        closed_loop_stable=bool(
+            rhp_pole_count(cl_poles, scale, rtol=1e-9) == 0 and np.all(cl_poles.real < 0)
+        ),
+        input=str(iname),
+        output=str(oname),
     )

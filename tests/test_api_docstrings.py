@@ -20,7 +20,7 @@ from numpydoc.docscrape import FunctionDoc
 PENDING: frozenset[str] = frozenset(
     {
         "dmeda_ctrl.analysis.error_models",
-        "dmeda_ctrl.analysis.linearise",
+        "dmeda_ctrl.analysis.linearisation",
         "dmeda_ctrl.analysis.loops",
         "dmeda_ctrl.analysis.observer",
         "dmeda_ctrl.analysis.observer_sim",

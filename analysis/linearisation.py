@@ -1,20 +1,31 @@
 """Exact linearisation of named CasADi Functions into python-control state-space models.
 
-Any model of the toolbox that is frozen into a named :class:`casadi.Function` (the plant,
-the ESO, the controllers, the closed loop) can be linearised here: one input of the
-Function is the state ``x`` whose derivative is the chosen output (``ẋ = f(x, u, ...)``),
-some inputs are the linear model's inputs ``u``, every other input is held at the
-operating point.  The Jacobians come from CasADi's algorithmic differentiation
-(``casadi.jacobian``), i.e. they are exact, not finite differences;
+Two entry points:
+
+* :func:`linearise` — the one-call form for any model ``ode(x, u, p) -> xdot`` (a
+  :class:`~dmeda_ctrl.models.lagrange.MechanicalModel`, an ADRC loop, or a bare
+  ``casadi.Function`` plus names): returns a ``control.StateSpace`` whose states, inputs
+  and outputs carry the model's signal names;
+* :func:`linearise_function` — the general form: any named Function, one input is the
+  state ``x`` whose derivative is the chosen output (``ẋ = f(x, u, ...)``), some inputs are
+  the linear model's inputs, every other input is held at the operating point; returns a
+  :class:`LinearisationResult` (A, B, C, D, the point, the residual ``f``).
+
+Signal names come from the model's :class:`~dmeda_ctrl.layout.Layout` objects when a model
+object (the plant, a closed loop, a mechanical model — anything with ``states``/``inputs``/
+``parameters`` layouts and an ``f`` Function or ``ode()``) is passed instead of a bare
+Function; explicit names override them. The Jacobians come from CasADi's algorithmic
+differentiation (``casadi.jacobian``), i.e. they are exact, not finite differences;
 :func:`finite_difference_jacobians` is the independent cross-check.
 
 Example
 -------
 >>> from dmeda_ctrl.models.plant import plant_model
 >>> plant = plant_model()
->>> lin = linearise(plant.f, {"x": [0, 0, 0, 0.5, 0], "u": [0, 0], "p": plant.p0, "w": [0] * 5},
-...                 states="x", inputs=("u",))
->>> sys = lin.to_statespace()          # control.StateSpace with named signals
+>>> lin = linearise_function(plant, {"x": [0, 0, 0, 0.5, 0], "u": [0, 0], "p": plant.p0, "w": [0] * 5},
+...                          states="x", inputs=("u",))
+>>> lin.to_statespace().state_labels
+['x', 'y', 'theta', 'v', 'omega']
 """
 
 from __future__ import annotations
@@ -27,11 +38,14 @@ import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.layout import Layout
 
 __all__ = [
     "LinearisationResult",
     "TimeVaryingLinearisation",
     "linearise",
+    "linearise_function",
+    "model_function",
     "linearise_along",
     "finite_difference_jacobians",
     "function_jacobians",
@@ -262,25 +276,77 @@ def _jacobian_function(
     )
 
 
-def linearise(
-    function: ca.Function,
+def model_function(model: Any) -> tuple[ca.Function, dict[str, Layout]]:
+    """The Function of *model* and the layouts of its inputs, keyed by input name.
+
+    Parameters
+    ----------
+    model : casadi.Function or model object
+        A Function (no layouts), or an object with an ``f`` Function or an ``ode`` Function /
+        ``ode()`` method, and ``states``/``inputs``/``parameters``/``disturbances`` layouts
+        (the plant, a closed loop, a mechanical model, an ADRC loop).
+
+    Returns
+    -------
+    (casadi.Function, dict)
+        The Function and ``{layout.name: layout}`` for the layouts it carries (``"x"``,
+        ``"u"``, ``"p"``, ``"w"``) that match an input of the Function in size.
+
+    Raises
+    ------
+    AnalysisError
+        *model* is neither.
+    """
+    if isinstance(model, ca.Function):
+        return model, {}
+    ode = getattr(model, "ode", None)
+    fn = ode() if callable(ode) and not isinstance(ode, ca.Function) else ode
+    if not isinstance(fn, ca.Function):
+        fn = getattr(model, "f", None)
+    if not isinstance(fn, ca.Function):
+        raise AnalysisError(
+            f"linearise needs a casadi.Function or a model with an 'ode'/'f' Function, got {type(model).__name__}"
+        )
+    names = _io_names(fn, "in")
+    layouts: dict[str, Layout] = {}
+    for attr in ("states", "inputs", "parameters", "disturbances"):
+        lay = getattr(model, attr, None)
+        if isinstance(lay, Layout) and lay.name in names and fn.numel_in(names.index(lay.name)) == lay.size:
+            layouts[lay.name] = lay
+    return fn, layouts
+
+
+def _names_for(
+    given: Sequence[str] | Layout | None, layouts: Mapping[str, Layout], inputs: Sequence[str]
+) -> Sequence[str] | None:
+    """Explicit names, else the concatenated layout names of *inputs* (None if one is missing)."""
+    if given is not None:
+        return given.names if isinstance(given, Layout) else given
+    if inputs and all(n in layouts for n in inputs):
+        return [name for n in inputs for name in layouts[n].names]
+    return None
+
+
+def linearise_function(
+    function: Any,
     point: Mapping[str, Any],
     states: str = "x",
     inputs: Sequence[str] | str = ("u",),
     outputs: str | ca.Function | None = None,
     derivative: str | None = None,
-    state_names: Sequence[str] | None = None,
-    input_names: Sequence[str] | None = None,
-    output_names: Sequence[str] | None = None,
+    state_names: Sequence[str] | Layout | None = None,
+    input_names: Sequence[str] | Layout | None = None,
+    output_names: Sequence[str] | Layout | None = None,
 ) -> LinearisationResult:
     """Linearise ``ẋ = f(x, u, ...)`` given as a named CasADi Function at *point*.
 
     Parameters
     ----------
-    function : casadi.Function
-        The model; one of its inputs is the state, one of its outputs its derivative.
+    function : casadi.Function or model object
+        The model; one of its inputs is the state, one of its outputs its derivative. A
+        model object (:func:`model_function`) also supplies the signal names.
     point : mapping
-        Value of **every** input of *function* by name (the operating point).
+        Value of **every** input of the Function by name (the operating point).
     states : str
         Name of the state input (default ``"x"``).
     inputs : str or sequence of str
@@ -288,11 +354,11 @@ def linearise(
         this order). May be empty (autonomous system, ``B`` has 0 columns).
     outputs : None, str or casadi.Function
         ``None``: the state is the output (C = I, D = 0). A string: an output of
-        *function*. A Function: evaluated on (a subset of) *function*'s inputs by name.
+        the Function. A Function: evaluated on (a subset of) its inputs by name.
     derivative : str, optional
-        Output of *function* that is ẋ (default: the first output).
-    state_names, input_names, output_names : sequence of str, optional
-        Signal names (default ``"x[i]"`` etc.).
+        Output of the Function that is ẋ (default: the first output).
+    state_names, input_names, output_names : sequence of str or Layout, optional
+        Signal names (default: the model's layouts, else ``"x[i]"`` etc.).
 
     Returns
     -------
@@ -304,8 +370,7 @@ def linearise(
         Unknown input names, wrong sizes or non-finite operating-point values, or a
         derivative output whose size differs from the state.
     """
-    if not isinstance(function, ca.Function):
-        raise AnalysisError(f"linearise needs a casadi.Function, got {type(function).__name__}")
+    function, layouts = model_function(function)
     inputs = (inputs,) if isinstance(inputs, str) else tuple(inputs)
     names = _io_names(function, "in")
     for n in (states, *inputs):
@@ -323,16 +388,17 @@ def linearise(
     A, B, C, D = (
         np.asarray(ca.densify(vals[k]), dtype=float).reshape(ca.densify(vals[k]).shape) for k in "ABCD"
     )
-    nu = B.shape[1]
-    ny = C.shape[0]
+    nu, ny = B.shape[1], C.shape[0]
     in_sizes = [function.numel_in(names.index(n)) for n in inputs]
     default_in = [f"{n}[{i}]" if s > 1 else n for n, s in zip(inputs, in_sizes) for i in range(s)]
-    sn = _signal_names(state_names, states, nx, "state")
-    iname = tuple(default_in) if input_names is None else _signal_names(input_names, "u", nu, "input")
-    if output_names is None:
+    sn = _signal_names(_names_for(state_names, layouts, [states]), states, nx, "state")
+    given_in = _names_for(input_names, layouts, inputs)
+    iname = tuple(default_in) if given_in is None else _signal_names(given_in, "u", nu, "input")
+    out_given = None if output_names is None else _names_for(output_names, {}, [])
+    if out_given is None:
         oname = sn if outputs is None else _signal_names(None, "y", ny, "output")
     else:
-        oname = _signal_names(output_names, "y", ny, "output")
+        oname = _signal_names(out_given, "y", ny, "output")
     return LinearisationResult(
         A=_freeze(A),
         B=_freeze(B),
@@ -347,6 +413,97 @@ def linearise(
     )
 
 
+def _default_vector(value: Any, lay: Layout | None, size: int, what: str) -> np.ndarray:
+    if value is not None:
+        return np.asarray(value, dtype=float).ravel()
+    if lay is not None:
+        return lay.defaults
+    if size == 0 or what == "u0":
+        return np.zeros(size)
+    raise AnalysisError(f"{what} is needed: the model has no {what[0]} layout with defaults")
+
+
+def linearise(
+    ode: Any,
+    x0: Any = None,
+    u0: Any = None,
+    p0: Any = None,
+    *,
+    states: Sequence[str] | Layout | None = None,
+    inputs: Sequence[str] | Layout | None = None,
+    outputs: Sequence[str] | ca.Function | None = None,
+    output_names: Sequence[str] | Layout | None = None,
+    equilibrium: bool = True,
+    tol: float = 1e-8,
+) -> Any:
+    """Linearise a model ``ode(x, u, p) -> xdot`` into a named ``control.StateSpace``.
+
+    Parameters
+    ----------
+    ode : casadi.Function or model object
+        ``casadi.Function('ode', [x, u, p], [xdot], ['x', 'u', 'p'], ['xdot'])``, or a
+        model carrying it and its layouts (``MechanicalModel``, ``ADRCLoop``, ...).
+    x0, u0, p0 : array_like, optional
+        Operating point (defaults: the layouts' defaults; ``u0`` = 0).
+    states, inputs : sequence of str or Layout, optional
+        Names of x and u (default: the model's layouts).
+    outputs : sequence of str or casadi.Function, optional
+        ``None``: y = x. State names: those states. A Function ``y(x, u, p)``: its
+        (concatenated) outputs.
+    output_names : sequence of str or Layout, optional
+        Names of the outputs of an output Function.
+    equilibrium : bool
+        Require ``|f(x0, u0, p0)| <= tol·max(1, |x0|, |u0|)`` (an LTI model about a
+        non-stationary point drops the drift; pass False to accept that knowingly).
+    tol : float
+        Equilibrium tolerance.
+
+    Returns
+    -------
+    control.StateSpace
+        With ``states=``, ``inputs=``, ``outputs=`` names and the Function's name.
+
+    Raises
+    ------
+    AnalysisError
+        A Function without inputs ``x``, ``u``, ``p``, a point of the wrong size, unknown
+        output names, or a point that is not an equilibrium.
+    """
+    fn, layouts = model_function(ode)
+    names = _io_names(fn, "in")
+    if sorted(names) != ["p", "u", "x"]:
+        raise AnalysisError(
+            f"linearise needs a Function with inputs x, u, p (got {names}); use linearise_function otherwise"
+        )
+    sizes = {n: fn.numel_in(names.index(n)) for n in names}
+    point = {
+        "x": _default_vector(x0, layouts.get("x"), sizes["x"], "x0"),
+        "u": _default_vector(u0, layouts.get("u"), sizes["u"], "u0"),
+        "p": _default_vector(p0, layouts.get("p"), sizes["p"], "p0"),
+    }
+    select = None if outputs is None or isinstance(outputs, ca.Function) else list(outputs)
+    lin = linearise_function(
+        fn,
+        point,
+        states="x",
+        inputs=("u",),
+        outputs=outputs if isinstance(outputs, ca.Function) else None,
+        state_names=_names_for(states, layouts, ["x"]),
+        input_names=_names_for(inputs, layouts, ["u"]),
+        output_names=output_names,
+    )
+    scale = max(1.0, float(np.abs(point["x"]).max(initial=0.0)), float(np.abs(point["u"]).max(initial=0.0)))
+    drift = float(np.abs(lin.residual).max(initial=0.0))
+    if equilibrium and not drift <= tol * scale:
+        raise AnalysisError(
+            f"{fn.name()}: the point is not an equilibrium (max |xdot| = {drift:.3g}); "
+            "pass equilibrium=False to linearise about it anyway"
+        )
+    if select is not None:
+        lin = lin.submodel(outputs=select)
+    return lin.to_statespace()
+
+
 def linearise_along(
     function: ca.Function, t: Sequence[float], point_at: Callable[[float], Mapping[str, Any]], **kwargs: Any
 ) -> TimeVaryingLinearisation:
@@ -354,21 +511,21 @@ def linearise_along(
 
     Parameters
     ----------
-    function : casadi.Function
-        As in :func:`linearise`.
+    function : casadi.Function or model object
+        As in :func:`linearise_function`.
     t : sequence of float
         Sample times (at least one, finite).
     point_at : callable
         ``point_at(t) -> operating point mapping`` (e.g. the reference state at t).
     **kwargs
-        Passed to :func:`linearise` (states, inputs, outputs, names).
+        Passed to :func:`linearise_function` (states, inputs, outputs, names).
     """
     times = np.asarray(t, dtype=float).ravel()
     if times.size == 0:
         raise AnalysisError("linearise_along needs at least one sample time")
     if not np.all(np.isfinite(times)):
         raise AnalysisError("linearise_along: sample times must be finite")
-    models = tuple(linearise(function, point_at(float(tk)), **kwargs) for tk in times)
+    models = tuple(linearise_function(function, point_at(float(tk)), **kwargs) for tk in times)
     return TimeVaryingLinearisation(t=_freeze(times), models=models)
 
 

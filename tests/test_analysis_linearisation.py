@@ -18,7 +18,7 @@ from dmeda_ctrl.analysis.error_models import (
     tracking_error_loop,
     tracking_error_model,
 )
-from dmeda_ctrl.analysis.linearise import finite_difference_jacobians, linearise, linearise_along
+from dmeda_ctrl.analysis.linearisation import finite_difference_jacobians, linearise_along, linearise_function
 from dmeda_ctrl.analysis.stability import lyapunov_check, stability
 from dmeda_ctrl.config import ESOGains, KinematicGains, default_config
 from dmeda_ctrl.errors import AnalysisError
@@ -37,7 +37,7 @@ def _sorted(p):
 
 @pytest.mark.parametrize("beta1,beta2", [(160.0, 110.0), (10.0, 5.0), (3.0, 40.0), (1e3, 2e4)])
 def test_linearised_eso_poles_are_roots_of_characteristic_polynomial(beta1, beta2):
-    lin = linearise(eso_model(ESOGains(beta1, beta2)).f, _eso_point(), states="z", inputs=("y", "u"))
+    lin = linearise_function(eso_model(ESOGains(beta1, beta2)).f, _eso_point(), states="z", inputs=("y", "u"))
     assert lin.A.shape == (4, 4) and lin.B.shape == (4, 4)
     expected = _sorted(np.roots([1.0, beta1, beta2]))
     for ch in (0, 1):  # per channel: states (z1_i, z2_i) = (ch, ch + 2)
@@ -50,7 +50,9 @@ def test_linearised_eso_poles_are_roots_of_characteristic_polynomial(beta1, beta
 
 @pytest.mark.parametrize("w", [0.5, 20.0, 40.0, 300.0])
 def test_bandwidth_parameterisation_gives_double_pole(w):
-    lin = linearise(eso_model(ESOGains.from_bandwidth(w)).f, _eso_point(), states="z", inputs=("y", "u"))
+    lin = linearise_function(
+        eso_model(ESOGains.from_bandwidth(w)).f, _eso_point(), states="z", inputs=("y", "u")
+    )
     sub = lin.A[np.ix_([0, 2], [0, 2])]
     # characteristic polynomial (s + w)^2 exactly; eigenvalues of a double pole are only
     # accurate to ~sqrt(eps), so they are compared with a looser tolerance
@@ -59,7 +61,7 @@ def test_bandwidth_parameterisation_gives_double_pole(w):
 
 
 def test_statespace_has_named_signals():
-    lin = linearise(
+    lin = linearise_function(
         eso_model().f,
         _eso_point(),
         states="z",
@@ -101,7 +103,7 @@ def test_plant_jacobians_match_finite_differences():
             [*rng.normal(size=2), rng.uniform(-3, 3), rng.uniform(0.05, 1.0), rng.uniform(0.05, 0.5)]
         )
         point = {"x": x, "u": rng.normal(size=2), "p": plant.p0, "w": rng.normal(size=5)}
-        lin = linearise(plant.f, point, states="x", inputs=("u", "w"))
+        lin = linearise_function(plant.f, point, states="x", inputs=("u", "w"))
         A, B = finite_difference_jacobians(plant.f, point, states="x", inputs=("u", "w"), step=1e-7)
         np.testing.assert_allclose(lin.A, A, rtol=1e-6, atol=1e-6)
         np.testing.assert_allclose(lin.B, B, rtol=1e-6, atol=1e-6)
@@ -110,21 +112,21 @@ def test_plant_jacobians_match_finite_differences():
 def test_fal_eso_and_tracking_loop_jacobians_match_finite_differences():
     eso = eso_model(ESOGains(40.0, 400.0, alpha=0.5, delta=0.01))
     point = {"z": np.array([0.6, 0.1, -0.3, 0.2]), "y": np.array([0.5, 0.0]), "u": np.array([0.2, -0.1])}
-    lin = linearise(eso.f, point, states="z", inputs=("y", "u"))  # |e| = 0.1 > delta: power branch
+    lin = linearise_function(eso.f, point, states="z", inputs=("y", "u"))  # |e| = 0.1 > delta: power branch
     A, B = finite_difference_jacobians(eso.f, point, states="z", inputs=("y", "u"), step=1e-7)
     np.testing.assert_allclose(lin.A, A, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(lin.B, B, rtol=1e-6, atol=1e-6)
     loop = tracking_error_loop()
     x = loop.x0 + np.array([0.01, -0.02, 0.03, 0.05, 0.1, 0.0, 0.0, 0.1, -0.1])
     point = {"x": x, "w": np.zeros(5)}
-    lin = linearise(loop.f, point, states="x", inputs=("w",))
+    lin = linearise_function(loop.f, point, states="x", inputs=("w",))
     A, B = finite_difference_jacobians(loop.f, point, states="x", inputs=("w",), step=1e-7)
     np.testing.assert_allclose(lin.A, A, rtol=1e-5, atol=1e-5 * np.abs(lin.A).max())
 
 
 def test_fal_eso_linear_zone_poles():
     g = ESOGains(160.0, 110.0, alpha=0.5, delta=0.01)
-    lin = linearise(eso_model(g).f, _eso_point(), states="z", inputs=("y", "u"))
+    lin = linearise_function(eso_model(g).f, _eso_point(), states="z", inputs=("y", "u"))
     got = _sorted(np.linalg.eigvals(lin.A[np.ix_([0, 2], [0, 2])]))
     np.testing.assert_allclose(got, _sorted(np.roots([1.0, 160.0, g.linear_zone_beta2])), rtol=1e-9)
 
@@ -217,23 +219,23 @@ def test_full_loop_with_friction_small_signal_instability_band_is_reported():
 def test_linearise_rejects_bad_requests():
     f = eso_model().f
     with pytest.raises(AnalysisError, match="misses input"):
-        linearise(f, {"z": np.zeros(4), "y": np.zeros(2)}, states="z", inputs=("y",))
+        linearise_function(f, {"z": np.zeros(4), "y": np.zeros(2)}, states="z", inputs=("y",))
     with pytest.raises(AnalysisError, match="unknown input"):
-        linearise(f, {**_eso_point(), "q": 1.0}, states="z", inputs=("y",))
+        linearise_function(f, {**_eso_point(), "q": 1.0}, states="z", inputs=("y",))
     with pytest.raises(AnalysisError, match="not finite"):
-        linearise(f, {**_eso_point(), "y": [np.nan, 0.0]}, states="z", inputs=("y",))
+        linearise_function(f, {**_eso_point(), "y": [np.nan, 0.0]}, states="z", inputs=("y",))
     with pytest.raises(AnalysisError, match="needs 2 values"):
-        linearise(f, {**_eso_point(), "y": [0.0]}, states="z", inputs=("y",))
+        linearise_function(f, {**_eso_point(), "y": [0.0]}, states="z", inputs=("y",))
     with pytest.raises(AnalysisError, match="no input 'x'"):
-        linearise(f, _eso_point(), states="x", inputs=("y",))
+        linearise_function(f, _eso_point(), states="x", inputs=("y",))
     with pytest.raises(AnalysisError, match="casadi.Function"):
-        linearise(lambda x: x, {}, states="x")
+        linearise_function(lambda x: x, {}, states="x")
     with pytest.raises(AnalysisError, match="at least one"):
         linearise_along(f, [], lambda t: _eso_point(), states="z")
     with pytest.raises(AnalysisError, match="not the size"):
         xs = ca.SX.sym("x", 2)
         g = ca.Function("g", [xs], [xs[0]], ["x"], ["y"])
-        linearise(g, {"x": [0, 0]}, states="x", inputs=())
+        linearise_function(g, {"x": [0, 0]}, states="x", inputs=())
 
 
 def test_full_loop_step_response_matches_models_simulation():
