@@ -17,19 +17,29 @@ here, and by simulation in :mod:`dmeda_ctrl.analysis.observer_sim`.
 The time-domain square-wave check (DESIGN.md §8, Fig. 10) is computed exactly for the
 linear error dynamics (:func:`square_wave_error_linear`): the estimation error
 e2 = z2 − x_t jumps by −H at an edge of height H and then decays with the observer poles.
+
+ESOs of any order (:func:`dmeda_ctrl.models.eso.design_eso`, order n = relative degree
+ρ + 1) are analysed the same way: ``Δ(s) = s^n + β1 s^(n−1) + … + βn``, disturbance
+estimate ``z_n/f = βn/Δ``, noise ``z_n/y = βn s^ρ/Δ`` (its H2 norm from a Lyapunov
+equation, its peak by a refined frequency search) and the exact square-wave error of
+``ė = A_e e − e_n ḟ`` by matrix exponentials. An order-2 design is analysed with the closed
+forms above.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from dmeda_ctrl.config import ESOGains
 from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.models.eso import ESODesign, design_eso
 from dmeda_ctrl.options import require_positive
 
 __all__ = [
@@ -44,6 +54,7 @@ __all__ = [
     "noise_transfer",
     "analytic_disturbance_bandwidth",
     "square_wave_error_linear",
+    "square_wave_error_eso",
     "analyse_observer",
     "observer_sweep",
     "observer_grid",
@@ -308,9 +319,15 @@ class ObserverAnalysis:
         Sample time of the discrete check (forward Euler), if requested.
     discrete_pole_radius : float or None
         Largest |z| of I + T·A_eso (< 1 is stable).
+    order : int
+        Observer order n (2 for :class:`ESOGains`).
+    beta : tuple of float
+        The n linear-zone gains (β1, β2 are their first two).
+    design : ESODesign or None
+        The design analysed, when one was given.
     """
 
-    gains: ESOGains
+    gains: ESOGains | None
     beta1: float
     beta2: float
     poles: np.ndarray
@@ -329,14 +346,33 @@ class ObserverAnalysis:
     discrete_pole_radius: float | None = None
     notes: tuple[str, ...] = field(default_factory=tuple)
     stable_continuous: bool = True
+    order: int = 2
+    beta: tuple[float, ...] = ()
+    design: ESODesign | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON form used by ``dmeda analyse observer``."""
+        """The JSON form used by ``dmeda analyse observer``.
+
+        Returns
+        -------
+        dict
+            For a design of order n > 2 ``beta1``/``beta2`` are its first two gains and
+            ``beta`` lists all of them.
+        """
+        if self.gains is not None:
+            b1, b2, alpha, delta = self.gains.beta1, self.gains.beta2, self.gains.alpha, self.gains.delta
+        else:
+            d = self.design
+            b1, b2 = (d.beta[0], d.beta[1]) if d is not None else (self.beta1, self.beta2)
+            alpha = list(d.alpha) if d is not None else 1.0
+            delta = d.delta if d is not None else math.nan
         return {
-            "beta1": self.gains.beta1,
-            "beta2": self.gains.beta2,
-            "alpha": self.gains.alpha,
-            "delta": self.gains.delta,
+            "order": self.order,
+            "beta": list(self.beta or (self.beta1, self.beta2)),
+            "beta1": b1,
+            "beta2": b2,
+            "alpha": alpha,
+            "delta": delta,
             "linear_zone_beta2": self.beta2,
             "poles": [[float(p.real), float(p.imag)] for p in self.poles],
             "stable": self.stable,
@@ -359,14 +395,15 @@ class ObserverAnalysis:
 
 
 def analyse_observer(
-    gains: ESOGains, sample_time: float | None = None, square_wave: SquareWaveSpec | None = None
+    gains: ESOGains | ESODesign, sample_time: float | None = None, square_wave: SquareWaveSpec | None = None
 ) -> ObserverAnalysis:
     """Analyse one ESO gain choice.
 
     Parameters
     ----------
-    gains : ESOGains
-        Observer gains (validated: positive and finite).
+    gains : ESOGains or ESODesign
+        Observer gains (validated: positive and finite), or an ESO design of any order
+        (:func:`dmeda_ctrl.models.eso.design_eso`).
     sample_time : float, optional
         Also check the forward-Euler discretisation ``z⁺ = z + T ż`` (unstable if T is
         too large for the fast pole: |1 + T λ| ≥ 1).
@@ -377,10 +414,22 @@ def analyse_observer(
     -------
     ObserverAnalysis
     """
+    if isinstance(gains, ESODesign):
+        if gains.order == 2 and gains.alpha[0] == 1.0:
+            res = _analyse_order2(gains.to_gains(), sample_time, square_wave)
+            return dataclasses.replace(res, design=gains, beta=(res.beta1, res.beta2))
+        return _analyse_general(gains, sample_time, square_wave)
+    if not isinstance(gains, ESOGains):
+        raise AnalysisError(f"gains must be ESOGains or an ESODesign, got {type(gains).__name__}")
+    return _analyse_order2(gains, sample_time, square_wave)
+
+
+def _analyse_order2(
+    gains: ESOGains, sample_time: float | None, square_wave: SquareWaveSpec | None
+) -> ObserverAnalysis:
+    """The closed-form analysis of the second-order ESO."""
     import control
 
-    if not isinstance(gains, ESOGains):
-        raise AnalysisError(f"gains must be ESOGains, got {type(gains).__name__}")
     b1, b2 = _effective(gains)
     poles = np.roots([1.0, b1, b2]).astype(complex)
     poles = poles[np.argsort(-np.abs(poles.real))]
@@ -424,6 +473,126 @@ def analyse_observer(
         discrete_pole_radius=radius,
         notes=tuple(notes),
         stable_continuous=stable_continuous,
+        beta=(b1, b2),
+    )
+
+
+def _h2_norm(sys: Any) -> float:
+    """H2 norm of a stable, strictly proper SISO system (controllability Gramian)."""
+    import control
+
+    ss = control.ss(sys)
+    A, B, C = (np.asarray(m, dtype=float) for m in (ss.A, ss.B, ss.C))
+    gram = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
+    return float(math.sqrt(max(float((C @ gram @ C.T).item()), 0.0)))
+
+
+def square_wave_error_eso(beta: Sequence[float], spec: SquareWaveSpec | None = None) -> SquareWaveError:
+    """Exact square-wave estimation error ``e_n = z_n − f`` of a linear ESO of any order.
+
+    Parameters
+    ----------
+    beta : sequence of float
+        Gains ``(β_1, …, β_n)``.
+    spec : SquareWaveSpec, optional
+        The test (default: DESIGN.md §8).
+
+    Returns
+    -------
+    SquareWaveError
+        As :func:`square_wave_error_linear` (which it equals for n = 2): piecewise-constant
+        f makes ``ė = A_e e`` between edges, ``e_n`` jumps by −H at an edge of height H.
+    """
+    spec = spec or SquareWaveSpec()
+    b = np.asarray(beta, dtype=float)
+    n = b.size
+    A = np.eye(n, k=1)
+    A[:, 0] -= b
+    edges = np.concatenate(([0.0], spec.edges(), [spec.duration]))
+    longest = int(max(np.arange(0.0, b - a, spec.dt).size for a, b in zip(edges[:-1], edges[1:])))
+    step = scipy.linalg.expm(A * spec.dt)
+    rows = np.empty((longest, n))  # rows[i] = last row of exp(A i dt): e_n(i dt) = rows[i] @ e(0)
+    rows[0] = np.eye(n)[-1]
+    for i in range(1, longest):
+        rows[i] = rows[i - 1] @ step
+    state, prev = np.zeros(n), 0.0
+    ts, es = [], []
+    for k in range(len(edges) - 1):
+        t0, t1 = edges[k], edges[k + 1]
+        level = float(spec.value(np.array([t0]))[0])
+        state = state.copy()
+        state[-1] += prev - level  # e_n = z_n − f jumps by −(jump height)
+        prev = level
+        tau = np.arange(0.0, t1 - t0, spec.dt)
+        ts.append(t0 + tau)
+        es.append(rows[: tau.size] @ state)
+        state = scipy.linalg.expm(A * (t1 - t0)) @ state
+    t, e = np.concatenate(ts), np.concatenate(es)
+    mask = spec.outside_windows(t)
+    return SquareWaveError(
+        max_outside_windows=float(np.abs(e[mask]).max()),
+        rms=float(np.sqrt(np.mean(e * e))),
+        max_error=float(np.abs(e).max()),
+    )
+
+
+def _analyse_general(
+    design: ESODesign, sample_time: float | None, square_wave: SquareWaveSpec | None
+) -> ObserverAnalysis:
+    """Analysis of an ESO of any order from its (linear-zone) gains."""
+    import control
+
+    from .loops import peak_gain
+
+    beta = tuple(float(b) for b in design.linear_zone_beta)
+    n, rho = design.order, design.relative_degree
+    den = [1.0, *beta]
+    poles = np.roots(den).astype(complex)
+    poles = poles[np.argsort(-np.abs(poles.real))]
+    stable = stable_continuous = bool(np.all(poles.real < 0))
+    notes = (
+        []
+        if design.is_linear
+        else [f"fal ESO (alpha={list(design.alpha)}, delta={design.delta}): linear-zone gains"]
+    )
+    gd = control.tf([beta[-1]], den)
+    gn = control.tf([beta[-1]] + [0.0] * rho, den)
+    scale = float(np.abs(poles).max())
+    peak, w_peak = peak_gain(gn, np.logspace(math.log10(scale) - 4, math.log10(scale) + 3, 2000))
+    analytic = math.nan
+    if design.bandwidth is not None and design.is_linear:  # βn/(s + ω)^n: |G| = (1 + (w/ω)²)^(−n/2)
+        analytic = design.bandwidth * math.sqrt(10.0 ** (3.0 / (10.0 * n)) - 1.0)
+    radius = None
+    if sample_time is not None:
+        ts = require_positive("sample_time", sample_time)
+        radius = float(np.abs(np.linalg.eigvals(np.eye(n) + ts * design.matrices()[0])).max())
+        if radius >= 1.0:
+            stable = False
+            notes.append(f"forward-Euler ESO with T={ts:g} s is unstable (|z|max={radius:.4g})")
+    slow = float(np.max(poles.real))
+    return ObserverAnalysis(
+        gains=None,
+        beta1=beta[0],
+        beta2=beta[1],
+        poles=poles,
+        stable=stable,
+        natural_frequency=float(beta[-1] ** (1.0 / n)),
+        damping=float(np.min(-poles.real / np.abs(poles))),
+        disturbance_bandwidth_rad_s=float(control.bandwidth(gd)),
+        disturbance_bandwidth_analytic_rad_s=analytic,
+        slowest_time_constant_s=-1.0 / slow if slow < 0 else math.inf,
+        settling_time_2pct_s=float(control.step_info(gd, SettlingTimeThreshold=0.02)["SettlingTime"]),
+        noise_gain_peak=peak,
+        noise_gain_peak_frequency_rad_s=w_peak,
+        noise_gain_h2=_h2_norm(gn),
+        square_wave=square_wave_error_eso(beta, square_wave),
+        sample_time=sample_time,
+        discrete_pole_radius=radius,
+        notes=tuple(notes),
+        stable_continuous=stable_continuous,
+        order=n,
+        beta=beta,
+        design=design,
     )
 
 
@@ -471,16 +640,39 @@ def observer_sweep(
     delta: float = 0.01,
     square_wave: SquareWaveSpec | None = None,
     sample_time: float | None = None,
+    *,
+    design: ESODesign | None = None,
 ) -> ObserverSweep:
-    """Analyse β1 = 2ω_o, β2 = ω_o² for each bandwidth ω_o."""
+    """Analyse the bandwidth parameterisation for each bandwidth ω_o.
+
+    Parameters
+    ----------
+    bandwidths : sequence of float
+        ω_o values [rad/s] (positive, finite).
+    alpha, delta : float
+        ``fal`` shape of the second-order ESO (β1 = 2ω_o, β2 = ω_o²).
+    square_wave : SquareWaveSpec, optional
+        Square-wave test.
+    sample_time : float, optional
+        Forward-Euler check.
+    design : ESODesign, optional
+        Sweep this design's order, b0 and ``fal`` settings instead (β_i = C(n, i) ω_o^i);
+        *alpha* and *delta* are then ignored.
+
+    Returns
+    -------
+    ObserverSweep
+    """
     arr = _check_values(bandwidths, "bandwidth")
+
+    def chosen(w: float) -> ESOGains | ESODesign:
+        if design is None:
+            return ESOGains.from_bandwidth(w, alpha=alpha, delta=delta)
+        fal = None if design.is_linear else {"alpha": list(design.alpha), "delta": design.delta}
+        return design_eso(design.order, design.b0, bandwidth=w, nonlinear=fal)
+
     res = tuple(
-        analyse_observer(
-            ESOGains.from_bandwidth(float(w), alpha=alpha, delta=delta),
-            sample_time=sample_time,
-            square_wave=square_wave,
-        )
-        for w in arr
+        analyse_observer(chosen(float(w)), sample_time=sample_time, square_wave=square_wave) for w in arr
     )
     return ObserverSweep(analyses=res, parameter="bandwidth", values=arr)
 

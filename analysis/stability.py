@@ -328,7 +328,7 @@ def delay_margin(loop: Any, epsw: float = MARGIN_EPSW) -> float:
     for p, w in zip(np.atleast_1d(pm), np.atleast_1d(wgc)):
         if np.isfinite(p) and np.isfinite(w) and w > 0:
             best = min(best, math.radians(p % 360.0) / w)
-    return best
+    return float(best)
 
 
 @dataclass(frozen=True)

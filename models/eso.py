@@ -13,17 +13,36 @@ zone.  ``α = 1`` is the linear ESO, whose estimation error obeys ``s² + β1 s 
 
 The observer state is ordered ``z = (z1_v, z1_omega, z2_v, z2_omega)``: ``z[0:2]`` estimate
 the velocities, ``z[2:4]`` the lumped disturbance.
+
+ESO of any order for any channel
+--------------------------------
+:func:`design_eso` designs the observer of one channel ``y^(ρ) = f + b0 u`` of relative
+degree ρ: ``order = ρ + 1`` states estimate ``(y, ẏ, …, y^(ρ−1), f)``::
+
+    e = z1 − y
+    ż_i = z_{i+1} − β_i fal(e, α_i, δ)            i = 1 … n−1   (+ b0 u for i = ρ)
+    ż_n = −β_n fal(e, α_n, δ)
+
+The linear bandwidth parameterisation (Gao 2003) is ``β_i = C(n, i) ω_o^i``: every error
+pole at ``−ω_o``, characteristic polynomial ``(s + ω_o)^n``. For order 2 it is
+:meth:`~dmeda_ctrl.config.ESOGains.from_bandwidth` (β1 = 2ω_o, β2 = ω_o²) and the robot's
+ESO above is two such channels with ``b0 = 1`` (``u`` is already an acceleration).
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.config import ESOGains
+from dmeda_ctrl.errors import ModelError
 from dmeda_ctrl.layout import Layout, layout
+from dmeda_ctrl.options import check_unknown, require_finite, require_int, require_positive
 
 __all__ = [
     "ESO_STATES",
@@ -33,7 +52,14 @@ __all__ = [
     "eso_rhs",
     "fal",
     "eso_error_poles",
+    "ESODesign",
+    "design_eso",
+    "bandwidth_gains",
+    "MAX_ESO_ORDER",
 ]
+
+#: Largest observer order :func:`design_eso` accepts (β_n = ω_o^n grows fast).
+MAX_ESO_ORDER = 8
 
 #: The 4 observer states (estimates of the velocities and of the lumped disturbances).
 ESO_STATES = Layout.concat(
@@ -173,3 +199,251 @@ def eso_model(gains: ESOGains | None = None) -> ESOModel:
     zdot = eso_rhs(z, y, u, gains.beta1, gains.beta2, alpha, gains.delta)
     f = ca.Function("eso", [z, y, u], [zdot], ["z", "y", "u"], ["zdot"])
     return ESOModel(f=f, gains=gains)
+
+
+def bandwidth_gains(order: int, bandwidth: float) -> tuple[float, ...]:
+    """Linear bandwidth parameterisation ``β_i = C(n, i) ω_o^i``, i = 1 … n.
+
+    Parameters
+    ----------
+    order : int
+        Observer order n.
+    bandwidth : float
+        ω_o > 0 [rad/s].
+
+    Returns
+    -------
+    tuple of float
+        ``(β_1, …, β_n)``; the error dynamics have the n-fold pole ``−ω_o``.
+    """
+    n = require_int("order", order, 2, MAX_ESO_ORDER, ModelError)
+    w = require_positive("bandwidth", bandwidth, ModelError)
+    return tuple(float(math.comb(n, i)) * w**i for i in range(1, n + 1))
+
+
+@dataclass(frozen=True, eq=False)
+class ESODesign:
+    """An extended state observer of one channel (any order; linear or ``fal``).
+
+    Attributes
+    ----------
+    order : int
+        Number of observer states n = relative degree + 1.
+    b0 : float
+        Nominal input gain of ``y^(ρ) = f + b0 u``.
+    beta : tuple of float
+        Gains ``(β_1, …, β_n)``.
+    bandwidth : float or None
+        ω_o when the gains come from the bandwidth parameterisation.
+    alpha : tuple of float
+        ``fal`` exponent per state (all 1: linear ESO).
+    delta : float
+        ``fal`` linear-zone half width δ.
+    function : casadi.Function
+        ``eso(z[n], y, u) -> zdot[n]``.
+    states : Layout
+        Names of ``z`` (``<prefix>1 … <prefix>n``; the last estimates the total
+        disturbance f).
+    """
+
+    order: int
+    b0: float
+    beta: tuple[float, ...]
+    bandwidth: float | None
+    alpha: tuple[float, ...]
+    delta: float
+    function: ca.Function
+    states: Layout
+
+    @property
+    def relative_degree(self) -> int:
+        """ρ = order − 1: the derivative of y the input acts on."""
+        return self.order - 1
+
+    @property
+    def gains(self) -> tuple[float, ...]:
+        """The gains ``(β_1, …, β_n)`` (same as :attr:`beta`)."""
+        return self.beta
+
+    @property
+    def is_linear(self) -> bool:
+        """True when every ``fal`` exponent is 1."""
+        return all(a == 1.0 for a in self.alpha)
+
+    @property
+    def linear_zone_beta(self) -> tuple[float, ...]:
+        """Effective gains ``β_i δ^(α_i − 1)`` of the ``fal`` ESO inside its linear zone."""
+        return tuple(b * self.delta ** (a - 1.0) for b, a in zip(self.beta, self.alpha))
+
+    def characteristic_polynomial(self) -> np.ndarray:
+        """Coefficients of ``s^n + β_1 s^(n−1) + … + β_n`` (linear-zone gains).
+
+        Returns
+        -------
+        ndarray (n + 1,)
+        """
+        return np.array([1.0, *self.linear_zone_beta])
+
+    def poles(self) -> np.ndarray:
+        """Poles of the (linear-zone) estimation-error dynamics, sorted by real part.
+
+        Returns
+        -------
+        ndarray of complex
+            Roots of :meth:`characteristic_polynomial` (``−ω_o`` n times for the bandwidth
+            parameterisation, up to the root-finding accuracy of a multiple root).
+        """
+        roots = np.roots(self.characteristic_polynomial()).astype(complex)
+        return roots[np.lexsort((roots.imag, roots.real))]
+
+    def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The linear(-zone) observer ``ż = A z + B [y; u]``, estimates ``z = C z``.
+
+        Returns
+        -------
+        (ndarray, ndarray, ndarray)
+            ``A`` (n×n, companion form ``shift − β e_1ᵀ``), ``B`` (n×2: β and ``b0 e_ρ``),
+            ``C = I``.
+        """
+        n, beta = self.order, np.array(self.linear_zone_beta)
+        A = np.eye(n, k=1)
+        A[:, 0] -= beta
+        B = np.zeros((n, 2))
+        B[:, 0] = beta
+        B[self.relative_degree - 1, 1] = self.b0
+        return A, B, np.eye(n)
+
+    def to_gains(self) -> ESOGains:
+        """The order-2 design as :class:`~dmeda_ctrl.config.ESOGains` (the robot's ESO).
+
+        Returns
+        -------
+        ESOGains
+
+        Raises
+        ------
+        ModelError
+            The order is not 2, or the first state uses ``fal``.
+        """
+        if self.order != 2 or self.alpha[0] != 1.0:
+            raise ModelError(
+                f"only an order-2 ESO with a linear first gain is an ESOGains (order {self.order})"
+            )
+        return ESOGains(beta1=self.beta[0], beta2=self.beta[1], alpha=self.alpha[1], delta=self.delta)
+
+    def x0(self, y0: float = 0.0, derivatives: Sequence[float] = (), disturbance: float = 0.0) -> np.ndarray:
+        """An initial observer state.
+
+        Parameters
+        ----------
+        y0 : float
+            Initial output estimate.
+        derivatives : sequence of float
+            Estimates of ``ẏ, …, y^(ρ−1)`` (missing ones are 0).
+        disturbance : float
+            Initial estimate of f.
+
+        Returns
+        -------
+        ndarray (n,)
+        """
+        z = np.zeros(self.order)
+        z[0] = float(y0)
+        d = np.asarray(derivatives, dtype=float).ravel()[: self.order - 2]
+        z[1 : 1 + d.size] = d
+        z[-1] = float(disturbance)
+        return z
+
+
+def _fal_exponents(nonlinear: Mapping[str, Any] | None, order: int) -> tuple[tuple[float, ...], float]:
+    if nonlinear is None:
+        return (1.0,) * order, 0.01
+    if not isinstance(nonlinear, Mapping):
+        raise ModelError(
+            f"nonlinear must be a mapping with 'alpha' and 'delta', got {type(nonlinear).__name__}"
+        )
+    check_unknown(nonlinear, ("alpha", "delta"), "nonlinear ESO")
+    delta = require_positive("nonlinear delta", nonlinear.get("delta", 0.01), ModelError)
+    alpha = nonlinear.get("alpha", 0.5)
+    if isinstance(alpha, (int, float, np.floating)) and not isinstance(alpha, bool):
+        exps = (1.0,) * (order - 1) + (float(alpha),)
+    else:
+        exps = tuple(float(a) for a in alpha)
+        if len(exps) != order:
+            raise ModelError(f"nonlinear alpha needs {order} exponents (one per state), got {len(exps)}")
+    for a in exps:
+        if not (math.isfinite(a) and 0.0 < a <= 1.0):
+            raise ModelError(f"nonlinear alpha exponents must be in (0, 1], got {a!r}")
+    return exps, delta
+
+
+def design_eso(
+    order: int,
+    b0: float,
+    bandwidth: float | None = None,
+    beta: Sequence[float] | None = None,
+    nonlinear: Mapping[str, Any] | None = None,
+    *,
+    prefix: str = "z",
+) -> ESODesign:
+    """Design an ESO of one channel ``y^(ρ) = f + b0 u`` (order = ρ + 1).
+
+    Parameters
+    ----------
+    order : int
+        Number of observer states n = relative degree + 1 (2 … :data:`MAX_ESO_ORDER`).
+    b0 : float
+        Nominal input gain (nonzero, finite).
+    bandwidth : float, optional
+        Observer bandwidth ω_o: ``β_i = C(n, i) ω_o^i`` (:func:`bandwidth_gains`).
+    beta : sequence of float, optional
+        Explicit gains ``(β_1, …, β_n)`` (positive). Exactly one of *bandwidth*, *beta*.
+    nonlinear : mapping, optional
+        Han's ``fal`` gains: ``{"alpha": a, "delta": δ}`` with one exponent for the last
+        state (the others linear) or a sequence of n exponents in (0, 1]; δ > 0
+        (default 0.01). ``None``: the linear ESO.
+    prefix : str
+        Name prefix of the observer states (``z1 … zn``).
+
+    Returns
+    -------
+    ESODesign
+
+    Raises
+    ------
+    ModelError
+        Order out of range, b0 zero or not finite, neither or both of bandwidth/beta,
+        gains of the wrong count or not positive, bad ``fal`` settings.
+    """
+    n = require_int("order", order, 2, MAX_ESO_ORDER, ModelError)
+    gain = require_finite("b0", b0, ModelError)
+    if gain == 0.0:
+        raise ModelError("b0 must be nonzero")
+    if (bandwidth is None) == (beta is None):
+        raise ModelError("give exactly one of bandwidth and beta")
+    if beta is None:
+        gains = bandwidth_gains(n, bandwidth)  # type: ignore[arg-type]
+    else:
+        gains = tuple(require_positive(f"beta[{i}]", b, ModelError) for i, b in enumerate(beta))
+        if len(gains) != n:
+            raise ModelError(f"beta needs {n} gains for an order-{n} ESO, got {len(gains)}")
+    alpha, delta = _fal_exponents(nonlinear, n)
+    states = layout("z", [(f"{prefix}{i + 1}", "", f"ESO estimate {i + 1} of {n}") for i in range(n)])
+    z, y, u = ca.SX.sym("z", n), ca.SX.sym("y"), ca.SX.sym("u")
+    e = z[0] - y
+    rates = []
+    for i in range(n):
+        nxt = z[i + 1] if i + 1 < n else 0
+        rate = nxt - gains[i] * fal(e, alpha[i], delta)
+        rates.append(rate + gain * u if i == n - 2 else rate)
+    f = ca.Function("eso", [z, y, u], [ca.vertcat(*rates)], ["z", "y", "u"], ["zdot"])
+    return ESODesign(
+        order=n,
+        b0=gain,
+        beta=gains,
+        bandwidth=None if bandwidth is None else float(bandwidth),
+        alpha=alpha,
+        delta=delta,
+        function=f,
+        states=states,
+    )
