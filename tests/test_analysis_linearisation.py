@@ -260,3 +260,73 @@ def test_full_loop_step_response_matches_models_simulation():
     assert np.abs(z2_sim[-1] - amp) < 0.02 * amp
     v_sim = res.states[:, 3] - 0.5
     assert np.abs(v_sim - y[3]).max() < 0.02 * np.abs(y[3]).max() + 1e-12
+
+
+# --------------------------------------------------------------------------- linearise(ode, x0, u0, p0)
+def test_linearise_any_model_names_its_signals():
+    from dmeda_ctrl.analysis import linearise
+    from examples.cartpole import cartpole_system, plant_polynomials
+
+    model = cartpole_system().derive()
+    sys = linearise(model)  # hanging equilibrium at the defaults
+    assert isinstance(sys, control.StateSpace)
+    assert sys.state_labels == ["x", "theta", "dx", "dtheta"] and sys.input_labels == ["F"]
+    assert sys.output_labels == sys.state_labels
+    _q, d = plant_polynomials(model.p0)
+    np.testing.assert_allclose(_sorted(np.linalg.eigvals(sys.A)), _sorted(np.roots(d[::-1])), atol=1e-12)
+    part = linearise(model, outputs=["x"])
+    assert part.output_labels == ["x"] and part.C.shape == (1, 4)
+    with pytest.raises(AnalysisError, match="unknown output 'y'"):
+        linearise(model, outputs=["y"])
+    with pytest.raises(AnalysisError, match="not an equilibrium"):
+        linearise(model, x0=[0.0, 0.3, 0.0, 0.0])
+    tilted = linearise(model, x0=[0.0, 0.3, 0.0, 0.0], equilibrium=False)
+    assert not np.allclose(tilted.A, sys.A)
+    # a bare Function: default names, parameters needed
+    with pytest.raises(AnalysisError, match="p0 is needed"):
+        linearise(model.ode(), x0=np.zeros(4))
+    bare = linearise(model.ode(), np.zeros(4), [0.0], model.p0, states=["a", "b", "c", "d"])
+    assert bare.state_labels == ["a", "b", "c", "d"] and bare.input_labels == ["u"]
+    with pytest.raises(AnalysisError, match="inputs x, u, p"):
+        linearise(eso_model().f)
+
+
+def test_closed_loop_statespace_uses_layout_names():
+    from dmeda_ctrl.models.closed_loop import closed_loop
+
+    loop = closed_loop(reference="line")
+    x0 = loop.x0()
+    lin = linearise_function(loop, {"x": x0, "t": 0.0, "p": loop.p0}, states="x", inputs=())
+    assert lin.to_statespace().state_labels == list(loop.states.names)
+    plant = plant_model()
+    point = {"x": [0, 0, 0, 0.5, 0], "u": [0, 0], "p": plant.p0, "w": np.zeros(5)}
+    sys = linearise_function(plant, point, inputs=("u", "w")).to_statespace()
+    assert sys.input_labels == ["tau_r", "tau_l", "force_x", "force_y", "force_theta", "accel_v", "accel_omega"]
+
+
+def test_stability_and_margins_on_the_cartpole_adrc_loop():
+    """Margins of the ADRC loop cut at the force: |L(jω_gc)| = 1 and 180° + ∠L(jω_gc) = PM
+    (1e-6); the loop closed with a Padé delay of 0.9·DM is stable, of 1.1·DM unstable."""
+    from dmeda_ctrl.analysis import linearise
+    from dmeda_ctrl.analysis.stability import rhp_pole_count, stability, stability_margins
+    from examples import cartpole
+
+    model = cartpole.cartpole_system().derive()
+    loop = cartpole.adrc_controller(model, "x", 1.0, 1.5, 8.0)
+    L = cartpole._loop_transfer(loop)
+    m = stability_margins(L)
+    assert m.input == "F_applied" and m.output == "minus_F_command"
+    gain = L(1j * m.gain_crossover_rad_s)
+    assert abs(gain) == pytest.approx(1.0, rel=1e-6)
+    assert 180.0 + np.degrees(np.angle(gain)) == pytest.approx(m.phase_margin_deg, rel=1e-6)
+    st = stability(linearise_function(loop, {"x": np.zeros(7), "u": [0.0], "p": model.p0}, inputs=()))
+    assert st.stable == m.closed_loop_stable is True
+    assert st.state_names[:2] == ("x", "theta")
+    for factor, stable in ((0.9, True), (1.1, False)):
+        num, den = control.pade(factor * m.delay_margin_s, 6)
+        closed = control.feedback(control.series(control.tf(num, den), L), 1)
+        assert bool(np.all(np.real(control.poles(closed)) < 0)) is stable
+    assert rhp_pole_count([1e-9, -1e-9, -3.0 + 4j, -3.0 - 4j]) == 0
+    assert rhp_pole_count([0.5, -2.0]) == 1
+    with pytest.raises(AnalysisError, match="name one"):
+        stability_margins(linearise(model))

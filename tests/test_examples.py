@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from examples import fmu_cosim, observer_study, plan_and_track, two_link_arm
+from examples import cartpole, fmu_cosim, observer_study, plan_and_track, two_link_arm
 
 
 def test_plan_and_track(tmp_path):
@@ -35,3 +35,20 @@ def test_two_link_arm(tmp_path):
     # derived M, C, G vs the textbook closed form: relative 1e-12
     assert max(out["max_relative_difference"].values()) < 1e-12
     assert out["states"] == ["q1", "q2", "dq1", "dq2"] and (tmp_path / "arm.json").is_file()
+
+
+def test_cartpole(tmp_path):
+    out = cartpole.main(tmp_path, duration=6.0)
+    assert out["states"] == ["x", "theta", "dx", "dtheta", "eso_z1", "eso_z2", "eso_z3"]
+    # linearised plant vs textbook D_P roots; ADRC loop vs the closed-form polynomial χ
+    assert out["plant_pole_max_difference"] < 1e-9
+    assert out["loop_polynomial_max_relative_difference"] < 1e-10
+    assert out["loop_pole_max_relative_difference"] < 1e-8
+    assert out["stability"]["verdict"] == "stable" and out["margins"]["closed_loop_stable"]
+    assert out["margins"]["phase_margin_deg"] > 30 and out["margins"]["open_loop_rhp_poles"] == 0
+    # native RK4 vs solve_ivp on the same Function; the set-point is reached
+    sim = out["simulation"]
+    assert sim["rk4_vs_solve_ivp_max_abs"] < 1e-8
+    assert abs(sim["final_position_m"] - sim["step_m"]) < 0.01 * sim["step_m"]
+    for name in ("cartpole.json", "cartpole_poles.png", "cartpole_bode.png"):
+        assert (tmp_path / name).is_file()
