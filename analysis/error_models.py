@@ -89,6 +89,20 @@ def kinematic_error_function(
 
     The robot moves with V = V_c(q, ref) + dV, V_c the Kanayama law of
     :func:`dmeda_ctrl.models.kinematic.kinematic_model`.
+
+    Parameters
+    ----------
+    gains : KinematicGains, optional
+        Kanayama gains (default :class:`~dmeda_ctrl.config.KinematicGains`).
+    v_ref, omega_ref : float
+        Constant reference velocities.
+    heading : float
+        Reference heading θ_r.
+
+    Returns
+    -------
+    casadi.Function
+        ``kinematic_error(e, dV) -> edot``.
     """
     from dmeda_ctrl.models.kinematic import kinematic_model
 
@@ -116,6 +130,11 @@ def kinematic_error_model(
         Constant reference velocities (ω_r = 0: straight line; ≠ 0: circle of radius v_r/ω_r).
     heading : float
         Reference heading θ_r (the model does not depend on it; kept for checks).
+
+    Returns
+    -------
+    LinearisationResult
+        States :data:`ERROR_STATE_NAMES`, inputs ``dv, domega``.
     """
     f = kinematic_error_function(gains, v_ref, omega_ref, heading)
     return linearise_function(
@@ -129,7 +148,19 @@ def kinematic_error_model(
 
 
 def straight_line_kinematic_poles(gains: KinematicGains, v_ref: float) -> np.ndarray:
-    """Closed form: −k_x and the roots of s² + v_r k_θ s + v_r² k_y (sorted by real part)."""
+    """Closed form: −k_x and the roots of s² + v_r k_θ s + v_r² k_y (sorted by real part).
+
+    Parameters
+    ----------
+    gains : KinematicGains
+        Kanayama gains.
+    v_ref : float
+        Reference speed on the line.
+
+    Returns
+    -------
+    ndarray of complex
+    """
     v = _finite("v_ref", v_ref)
     poles = np.concatenate(([-gains.kx + 0j], np.roots([1.0, v * gains.ktheta, v * v * gains.ky])))
     return poles[np.lexsort((poles.imag, poles.real))]
@@ -180,6 +211,23 @@ def tracking_error_loop(
     ``outer_loop=False`` the kinematic law is replaced by the constant command
     V_c = (v_r, ω_r) (the velocity loops alone; the error states then only integrate). Actuator
     delay, saturation and measurement noise are off (they are not smooth/LTI).
+
+    Parameters
+    ----------
+    config : Config, optional
+        Robot (incl. ``com_offset``) and gains (default configuration).
+    v_ref, omega_ref, heading : float
+        Reference velocities and the heading at which the loop is frozen.
+    eso : ESOGains, optional
+        Observer gains (default ``config.eso``).
+    controller : str
+        A static velocity controller of the registry (``"dme-da"``).
+    outer_loop : bool
+        Keep the kinematic law closed.
+
+    Returns
+    -------
+    ErrorLoop
     """
     from dmeda_ctrl.models.eso import eso_model
     from dmeda_ctrl.models.kinematic import kinematic_model
@@ -260,6 +308,23 @@ def tracking_error_model(
 
     Inputs are the exogenous disturbance inputs ``w`` of the plant (generalised forces
     and added accelerations); outputs are the 9 states.
+
+    Parameters
+    ----------
+    config : Config, optional
+        Robot and gains (default configuration).
+    v_ref, omega_ref, heading : float
+        Operating point (as :func:`tracking_error_loop`).
+    eso : ESOGains, optional
+        Observer gains (default ``config.eso``).
+    controller : str
+        Static velocity controller name.
+    check_equilibrium : bool
+        Raise when the assembled steady state is not an equilibrium.
+
+    Returns
+    -------
+    LinearisationResult
 
     Raises
     ------

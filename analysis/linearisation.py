@@ -99,8 +99,15 @@ class LinearisationResult:
         ev = np.linalg.eigvals(self.A) if self.A.size else np.zeros(0, complex)
         return ev[np.lexsort((ev.imag, ev.real))]
 
-    def to_statespace(self):
-        """The model as a :class:`control.StateSpace` with named states, inputs, outputs."""
+    def to_statespace(self) -> Any:
+        """The model as a :class:`control.StateSpace` with named states, inputs, outputs.
+
+        Returns
+        -------
+        control.StateSpace
+            Signal names from :attr:`state_names` etc. (the model's layouts when a model
+            object was linearised).
+        """
         import control
 
         return control.ss(
@@ -117,7 +124,17 @@ class LinearisationResult:
     def submodel(
         self, inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None
     ) -> LinearisationResult:
-        """Keep only the named inputs / outputs (states are kept)."""
+        """Keep only the named inputs / outputs (states are kept).
+
+        Parameters
+        ----------
+        inputs, outputs : sequence of str, optional
+            Names to keep (default: all).
+
+        Returns
+        -------
+        LinearisationResult
+        """
         iin = _indices(self.input_names, inputs, "input")
         iout = _indices(self.output_names, outputs, "output")
         return LinearisationResult(
@@ -134,7 +151,12 @@ class LinearisationResult:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form (for JSON)."""
+        """Plain-dict form (for JSON).
+
+        Returns
+        -------
+        dict
+        """
         return {
             "function": self.function_name,
             "A": self.A,
@@ -186,13 +208,28 @@ class TimeVaryingLinearisation:
         return np.stack([m.B for m in self.models])
 
     def max_variation(self) -> float:
-        """Largest entry-wise deviation of A and B from their first sample."""
+        """Largest entry-wise deviation of A and B from their first sample.
+
+        Returns
+        -------
+        float
+        """
         dA = np.abs(self.A - self.A[0]).max(initial=0.0)
         dB = np.abs(self.B - self.B[0]).max(initial=0.0)
         return float(max(dA, dB))
 
     def is_time_invariant(self, tol: float = 1e-9) -> bool:
-        """True when A and B are constant along the trajectory (relative to their size)."""
+        """True when A and B are constant along the trajectory (relative to their size).
+
+        Parameters
+        ----------
+        tol : float
+            Relative tolerance.
+
+        Returns
+        -------
+        bool
+        """
         scale = max(1.0, float(np.abs(self.A[0]).max(initial=0.0)), float(np.abs(self.B[0]).max(initial=0.0)))
         return self.max_variation() <= tol * scale
 
@@ -519,6 +556,10 @@ def linearise_along(
         ``point_at(t) -> operating point mapping`` (e.g. the reference state at t).
     **kwargs
         Passed to :func:`linearise_function` (states, inputs, outputs, names).
+
+    Returns
+    -------
+    TimeVaryingLinearisation
     """
     times = np.asarray(t, dtype=float).ravel()
     if times.size == 0:
@@ -538,6 +579,21 @@ def finite_difference_jacobians(
     step: float = 1e-6,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Central finite-difference A and B of *function* at *point* (independent check).
+
+    Parameters
+    ----------
+    function : casadi.Function
+        The model.
+    point : mapping
+        Value of every input by name.
+    states : str
+        State input.
+    inputs : str or sequence of str
+        Inputs of the linear model.
+    derivative : str, optional
+        Output that is ẋ (default: the first).
+    step : float
+        Relative difference step.
 
     Returns
     -------

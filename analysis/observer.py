@@ -31,16 +31,18 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 
 from dmeda_ctrl.config import ESOGains
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.models.eso import ESODesign, design_eso
 from dmeda_ctrl.options import require_positive
+
+from .observer_order import ObserverAnalysis, analyse_design
+from .square_wave import SquareWaveError, SquareWaveSpec, square_wave_error_eso, square_wave_error_linear
 
 __all__ = [
     "SquareWaveSpec",
@@ -56,6 +58,7 @@ __all__ = [
     "square_wave_error_linear",
     "square_wave_error_eso",
     "analyse_observer",
+    "analyse_design",
     "observer_sweep",
     "observer_grid",
     "parse_sweep_range",
@@ -63,92 +66,6 @@ __all__ = [
     "control_noise_peak",
     "DEFAULT_CANDIDATES",
 ]
-
-
-@dataclass(frozen=True)
-class SquareWaveSpec:
-    """The square-wave disturbance test of DESIGN.md §8 (Fig. 10).
-
-    Attributes
-    ----------
-    amplitude : float
-        Amplitude A [m/s²] of the added acceleration on the v channel (default 10).
-    period : float
-        Period [s] (default 100).
-    duration : float
-        Length of the run [s] (default 300).
-    edge_window : float
-        Seconds after each edge excluded from the maximum (default 2).
-    symmetric : bool
-        True (default, as ``models.disturbance.square_wave``): the wave switches between
-        +A and −A (edge height 2A, the first edge at t = 0 rises from 0 to A); False:
-        between A and 0.
-    dt : float
-        Output sample time of the exact linear solution [s].
-    """
-
-    amplitude: float = 10.0
-    period: float = 100.0
-    duration: float = 300.0
-    edge_window: float = 2.0
-    symmetric: bool = True
-    dt: float = 0.01
-
-    def __post_init__(self) -> None:
-        for name in ("amplitude", "period", "duration", "dt"):
-            object.__setattr__(self, name, require_positive(name, getattr(self, name)))
-        if not (math.isfinite(self.edge_window) and 0 <= self.edge_window < self.period / 2):
-            raise AnalysisError(f"edge_window must be in [0, period/2), got {self.edge_window}")
-
-    def value(self, t: np.ndarray) -> np.ndarray:
-        """Disturbance x_t(t): high during the first half period, then low."""
-        phase = np.mod(np.asarray(t, dtype=float), self.period) < self.period / 2
-        low = -self.amplitude if self.symmetric else 0.0
-        return np.where(phase, self.amplitude, low)
-
-    def edges(self) -> np.ndarray:
-        """Edge times in (0, duration) (the start at t = 0 counts as an edge from 0)."""
-        half = self.period / 2
-        return np.arange(half, self.duration, half)
-
-    def outside_windows(self, t: np.ndarray) -> np.ndarray:
-        """Mask of samples farther than ``edge_window`` after every edge (and after t = 0)."""
-        t = np.asarray(t, dtype=float)
-        mask = t >= self.edge_window
-        for te in self.edges():
-            mask &= ~((t >= te) & (t < te + self.edge_window))
-        return mask
-
-
-@dataclass(frozen=True)
-class SquareWaveError:
-    """Estimation error |z2 − x_t| for the square-wave test.
-
-    Attributes
-    ----------
-    max_outside_windows : float
-        Maximum of |z2 − x_t| outside the edge windows [m/s²].
-    rms : float
-        RMS of z2 − x_t over the whole run.
-    max_error : float
-        Maximum including the edge windows (≈ the edge height: z2 cannot jump).
-    source : str
-        ``"linear (exact)"`` or the simulation it came from.
-    """
-
-    max_outside_windows: float
-    rms: float
-    max_error: float
-    source: str = "linear (exact)"
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form."""
-        return {
-            "max_outside_windows": self.max_outside_windows,
-            "rms": self.rms,
-            "max_error": self.max_error,
-            "source": self.source,
-        }
 
 
 def eso_gains(
@@ -160,6 +77,19 @@ def eso_gains(
     delta: float = 0.01,
 ) -> ESOGains:
     """Validated :class:`ESOGains` from (β1, β2) or from a bandwidth ω_o.
+
+    Parameters
+    ----------
+    beta1, beta2 : float, optional
+        Gains.
+    bandwidth : float, optional
+        ω_o (β1 = 2ω_o, β2 = ω_o²), instead of the gains.
+    alpha, delta : float
+        ``fal`` shape.
+
+    Returns
+    -------
+    ESOGains
 
     Raises
     ------
@@ -181,8 +111,18 @@ def _effective(gains: ESOGains) -> tuple[float, float]:
     return float(gains.beta1), float(gains.linear_zone_beta2)
 
 
-def eso_statespace(beta1: float, beta2: float):
-    """Linear ESO of one channel as ``control.StateSpace``: inputs (y, u), outputs (z1, z2)."""
+def eso_statespace(beta1: float, beta2: float) -> Any:
+    """Linear ESO of one channel as ``control.StateSpace``: inputs (y, u), outputs (z1, z2).
+
+    Parameters
+    ----------
+    beta1, beta2 : float
+        Observer gains.
+
+    Returns
+    -------
+    control.StateSpace
+    """
     import control
 
     A = np.array([[-beta1, 1.0], [-beta2, 0.0]])
@@ -199,15 +139,35 @@ def eso_statespace(beta1: float, beta2: float):
     )
 
 
-def disturbance_transfer(beta1: float, beta2: float):
-    """z2 / x_t = β2 / (s² + β1 s + β2) as ``control.TransferFunction``."""
+def disturbance_transfer(beta1: float, beta2: float) -> Any:
+    """z2 / x_t = β2 / (s² + β1 s + β2) as ``control.TransferFunction``.
+
+    Parameters
+    ----------
+    beta1, beta2 : float
+        Observer gains.
+
+    Returns
+    -------
+    control.TransferFunction
+    """
     import control
 
     return control.tf([beta2], [1.0, beta1, beta2], name="z2_over_xt")
 
 
-def noise_transfer(beta1: float, beta2: float):
-    """z2 / y = β2 s / (s² + β1 s + β2): measured velocity to disturbance estimate."""
+def noise_transfer(beta1: float, beta2: float) -> Any:
+    """z2 / y = β2 s / (s² + β1 s + β2): measured velocity to disturbance estimate.
+
+    Parameters
+    ----------
+    beta1, beta2 : float
+        Observer gains.
+
+    Returns
+    -------
+    control.TransferFunction
+    """
     import control
 
     return control.tf([beta2, 0.0], [1.0, beta1, beta2], name="z2_over_y")
@@ -222,6 +182,17 @@ def analytic_disturbance_bandwidth(beta1: float, beta2: float, dbdrop: float | N
 
     ``dbdrop=None`` gives the half-power point |G| = 1/√2 (c = 1, the textbook form);
     the default −3 dB (c = 0.9953) is what ``control.bandwidth`` computes.
+
+    Parameters
+    ----------
+    beta1, beta2 : float
+        Observer gains.
+    dbdrop : float or None
+        Level [dB] (negative).
+
+    Returns
+    -------
+    float
     """
     wn = math.sqrt(beta2)
     zeta = beta1 / (2.0 * wn)
@@ -230,168 +201,6 @@ def analytic_disturbance_bandwidth(beta1: float, beta2: float, dbdrop: float | N
         raise AnalysisError(f"dbdrop must be negative, got {dbdrop}")
     a = 1.0 - 2.0 * zeta * zeta
     return wn * math.sqrt(a + math.sqrt(a * a + c))
-
-
-def _expm2_apply(A: np.ndarray, tau: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """exp(A τ) x for a 2×2 A and many τ at once (Cayley–Hamilton; repeated poles included).
-
-    With s = tr A / 2, q = √(s² − det A): exp(Aτ) = f1 I + f2 (A − sI), f1 = (e^{(s+q)τ} +
-    e^{(s−q)τ})/2, f2 = (e^{(s+q)τ} − e^{(s−q)τ})/(2q) → τ e^{sτ} as q → 0.
-    """
-    s = 0.5 * np.trace(A)
-    q = np.sqrt(complex(s * s - np.linalg.det(A)))
-    ep, em = np.exp((s + q) * tau), np.exp((s - q) * tau)
-    f1 = 0.5 * (ep + em)
-    f2 = 0.5 * (ep - em) / q if abs(q) > 1e-9 * max(1.0, abs(s)) else tau * np.exp(s * tau)
-    Ax = (A - s * np.eye(2)) @ x
-    return np.real(f1[:, None] * x[None, :] + f2[:, None] * Ax[None, :])
-
-
-def square_wave_error_linear(
-    beta1: float, beta2: float, spec: SquareWaveSpec | None = None
-) -> SquareWaveError:
-    """Exact estimation error of the linear ESO for the square-wave disturbance.
-
-    Error states (e1 = z1 − v, e2 = z2 − x_t): ė1 = e2 − β1 e1, ė2 = −β2 e1 − ẋ_t;
-    piecewise-constant x_t makes each segment a matrix exponential; the ESO starts on
-    the initial disturbance (z2(0) = x_t(0⁻) = 0, so the rise at t = 0 is the first edge).
-    """
-    spec = spec or SquareWaveSpec()
-    A = np.array([[-beta1, 1.0], [-beta2, 0.0]])
-    edges = np.concatenate(([0.0], spec.edges(), [spec.duration]))
-    state = np.zeros(2)
-    prev = 0.0
-    ts, es = [], []
-    for k in range(len(edges) - 1):
-        t0, t1 = edges[k], edges[k + 1]
-        level = float(spec.value(np.array([t0]))[0])
-        state = state + np.array([0.0, prev - level])  # e2 jumps by −(jump height)
-        prev = level
-        tau = np.arange(0.0, t1 - t0, spec.dt)
-        seg = _expm2_apply(A, tau, state)
-        ts.append(t0 + tau)
-        es.append(seg[:, 1])
-        state = _expm2_apply(A, np.array([t1 - t0]), state)[0]
-    t = np.concatenate(ts)
-    e = np.concatenate(es)
-    mask = spec.outside_windows(t)
-    return SquareWaveError(
-        max_outside_windows=float(np.abs(e[mask]).max()),
-        rms=float(np.sqrt(np.mean(e * e))),
-        max_error=float(np.abs(e).max()),
-    )
-
-
-@dataclass(frozen=True)
-class ObserverAnalysis:
-    """Linear analysis of one ESO gain choice (one channel; both channels are identical).
-
-    Attributes
-    ----------
-    gains : ESOGains
-        The gains analysed.
-    beta1, beta2 : float
-        Gains of the linear model (β2 is the linear-zone β2·δ^(α−1) for the fal ESO).
-    poles : numpy.ndarray
-        Roots of s² + β1 s + β2 (sorted, slowest last).
-    stable : bool
-        Continuous-time verdict (all poles in the open left half plane); with a
-        ``sample_time`` also the forward-Euler discrete observer's verdict.
-    natural_frequency, damping : float
-        ω_n = √β2 [rad/s], ζ = β1/(2√β2).
-    disturbance_bandwidth_rad_s : float
-        −3 dB frequency of z2/x_t from ``control.bandwidth``.
-    disturbance_bandwidth_analytic_rad_s : float
-        The closed form (cross-check).
-    slowest_time_constant_s : float
-        −1/Re(slowest pole): how long the estimate lags a disturbance change.
-    settling_time_2pct_s : float
-        2 % settling time of the z2 step response (``control.step_info``).
-    noise_gain_peak : float
-        ‖β2 s/Δ‖∞ = β2/β1 [1/s]: worst-case amplification of measured-velocity noise into z2.
-    noise_gain_peak_frequency_rad_s : float
-        Frequency of that peak (√β2).
-    noise_gain_h2 : float
-        ‖β2 s/Δ‖₂ = β2/√(2β1): RMS of z2 per unit-intensity white velocity noise.
-    square_wave : SquareWaveError
-        Exact linear square-wave estimation error (DESIGN.md §8).
-    sample_time : float or None
-        Sample time of the discrete check (forward Euler), if requested.
-    discrete_pole_radius : float or None
-        Largest |z| of I + T·A_eso (< 1 is stable).
-    order : int
-        Observer order n (2 for :class:`ESOGains`).
-    beta : tuple of float
-        The n linear-zone gains (β1, β2 are their first two).
-    design : ESODesign or None
-        The design analysed, when one was given.
-    """
-
-    gains: ESOGains | None
-    beta1: float
-    beta2: float
-    poles: np.ndarray
-    stable: bool
-    natural_frequency: float
-    damping: float
-    disturbance_bandwidth_rad_s: float
-    disturbance_bandwidth_analytic_rad_s: float
-    slowest_time_constant_s: float
-    settling_time_2pct_s: float
-    noise_gain_peak: float
-    noise_gain_peak_frequency_rad_s: float
-    noise_gain_h2: float
-    square_wave: SquareWaveError
-    sample_time: float | None = None
-    discrete_pole_radius: float | None = None
-    notes: tuple[str, ...] = field(default_factory=tuple)
-    stable_continuous: bool = True
-    order: int = 2
-    beta: tuple[float, ...] = ()
-    design: ESODesign | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON form used by ``dmeda analyse observer``.
-
-        Returns
-        -------
-        dict
-            For a design of order n > 2 ``beta1``/``beta2`` are its first two gains and
-            ``beta`` lists all of them.
-        """
-        if self.gains is not None:
-            b1, b2, alpha, delta = self.gains.beta1, self.gains.beta2, self.gains.alpha, self.gains.delta
-        else:
-            d = self.design
-            b1, b2 = (d.beta[0], d.beta[1]) if d is not None else (self.beta1, self.beta2)
-            alpha = list(d.alpha) if d is not None else 1.0
-            delta = d.delta if d is not None else math.nan
-        return {
-            "order": self.order,
-            "beta": list(self.beta or (self.beta1, self.beta2)),
-            "beta1": b1,
-            "beta2": b2,
-            "alpha": alpha,
-            "delta": delta,
-            "linear_zone_beta2": self.beta2,
-            "poles": [[float(p.real), float(p.imag)] for p in self.poles],
-            "stable": self.stable,
-            "stable_continuous": self.stable_continuous,
-            "natural_frequency_rad_s": self.natural_frequency,
-            "damping": self.damping,
-            "disturbance_bandwidth_rad_s": self.disturbance_bandwidth_rad_s,
-            "disturbance_bandwidth_analytic_rad_s": self.disturbance_bandwidth_analytic_rad_s,
-            "slowest_time_constant_s": self.slowest_time_constant_s,
-            "settling_time_2pct_s": self.settling_time_2pct_s,
-            "noise_gain_peak": self.noise_gain_peak,
-            "noise_gain_peak_frequency_rad_s": self.noise_gain_peak_frequency_rad_s,
-            "noise_gain_h2": self.noise_gain_h2,
-            "square_wave_error_max_linear": self.square_wave.max_outside_windows,
-            "square_wave_error_rms_linear": self.square_wave.rms,
-            "sample_time": self.sample_time,
-            "discrete_pole_radius": self.discrete_pole_radius,
-            "notes": list(self.notes),
-        }
 
 
 def analyse_observer(
@@ -418,7 +227,7 @@ def analyse_observer(
         if gains.order == 2 and gains.alpha[0] == 1.0:
             res = _analyse_order2(gains.to_gains(), sample_time, square_wave)
             return dataclasses.replace(res, design=gains, beta=(res.beta1, res.beta2))
-        return _analyse_general(gains, sample_time, square_wave)
+        return analyse_design(gains, sample_time, square_wave)
     if not isinstance(gains, ESOGains):
         raise AnalysisError(f"gains must be ESOGains or an ESODesign, got {type(gains).__name__}")
     return _analyse_order2(gains, sample_time, square_wave)
@@ -477,125 +286,6 @@ def _analyse_order2(
     )
 
 
-def _h2_norm(sys: Any) -> float:
-    """H2 norm of a stable, strictly proper SISO system (controllability Gramian)."""
-    import control
-
-    ss = control.ss(sys)
-    A, B, C = (np.asarray(m, dtype=float) for m in (ss.A, ss.B, ss.C))
-    gram = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
-    return float(math.sqrt(max(float((C @ gram @ C.T).item()), 0.0)))
-
-
-def square_wave_error_eso(beta: Sequence[float], spec: SquareWaveSpec | None = None) -> SquareWaveError:
-    """Exact square-wave estimation error ``e_n = z_n − f`` of a linear ESO of any order.
-
-    Parameters
-    ----------
-    beta : sequence of float
-        Gains ``(β_1, …, β_n)``.
-    spec : SquareWaveSpec, optional
-        The test (default: DESIGN.md §8).
-
-    Returns
-    -------
-    SquareWaveError
-        As :func:`square_wave_error_linear` (which it equals for n = 2): piecewise-constant
-        f makes ``ė = A_e e`` between edges, ``e_n`` jumps by −H at an edge of height H.
-    """
-    spec = spec or SquareWaveSpec()
-    b = np.asarray(beta, dtype=float)
-    n = b.size
-    A = np.eye(n, k=1)
-    A[:, 0] -= b
-    edges = np.concatenate(([0.0], spec.edges(), [spec.duration]))
-    longest = int(max(np.arange(0.0, b - a, spec.dt).size for a, b in zip(edges[:-1], edges[1:])))
-    step = scipy.linalg.expm(A * spec.dt)
-    rows = np.empty((longest, n))  # rows[i] = last row of exp(A i dt): e_n(i dt) = rows[i] @ e(0)
-    rows[0] = np.eye(n)[-1]
-    for i in range(1, longest):
-        rows[i] = rows[i - 1] @ step
-    state, prev = np.zeros(n), 0.0
-    ts, es = [], []
-    for k in range(len(edges) - 1):
-        t0, t1 = edges[k], edges[k + 1]
-        level = float(spec.value(np.array([t0]))[0])
-        state = state.copy()
-        state[-1] += prev - level  # e_n = z_n − f jumps by −(jump height)
-        prev = level
-        tau = np.arange(0.0, t1 - t0, spec.dt)
-        ts.append(t0 + tau)
-        es.append(rows[: tau.size] @ state)
-        state = scipy.linalg.expm(A * (t1 - t0)) @ state
-    t, e = np.concatenate(ts), np.concatenate(es)
-    mask = spec.outside_windows(t)
-    return SquareWaveError(
-        max_outside_windows=float(np.abs(e[mask]).max()),
-        rms=float(np.sqrt(np.mean(e * e))),
-        max_error=float(np.abs(e).max()),
-    )
-
-
-def _analyse_general(
-    design: ESODesign, sample_time: float | None, square_wave: SquareWaveSpec | None
-) -> ObserverAnalysis:
-    """Analysis of an ESO of any order from its (linear-zone) gains."""
-    import control
-
-    from .loops import peak_gain
-
-    beta = tuple(float(b) for b in design.linear_zone_beta)
-    n, rho = design.order, design.relative_degree
-    den = [1.0, *beta]
-    poles = np.roots(den).astype(complex)
-    poles = poles[np.argsort(-np.abs(poles.real))]
-    stable = stable_continuous = bool(np.all(poles.real < 0))
-    notes = (
-        []
-        if design.is_linear
-        else [f"fal ESO (alpha={list(design.alpha)}, delta={design.delta}): linear-zone gains"]
-    )
-    gd = control.tf([beta[-1]], den)
-    gn = control.tf([beta[-1]] + [0.0] * rho, den)
-    scale = float(np.abs(poles).max())
-    peak, w_peak = peak_gain(gn, np.logspace(math.log10(scale) - 4, math.log10(scale) + 3, 2000))
-    analytic = math.nan
-    if design.bandwidth is not None and design.is_linear:  # βn/(s + ω)^n: |G| = (1 + (w/ω)²)^(−n/2)
-        analytic = design.bandwidth * math.sqrt(10.0 ** (3.0 / (10.0 * n)) - 1.0)
-    radius = None
-    if sample_time is not None:
-        ts = require_positive("sample_time", sample_time)
-        radius = float(np.abs(np.linalg.eigvals(np.eye(n) + ts * design.matrices()[0])).max())
-        if radius >= 1.0:
-            stable = False
-            notes.append(f"forward-Euler ESO with T={ts:g} s is unstable (|z|max={radius:.4g})")
-    slow = float(np.max(poles.real))
-    return ObserverAnalysis(
-        gains=None,
-        beta1=beta[0],
-        beta2=beta[1],
-        poles=poles,
-        stable=stable,
-        natural_frequency=float(beta[-1] ** (1.0 / n)),
-        damping=float(np.min(-poles.real / np.abs(poles))),
-        disturbance_bandwidth_rad_s=float(control.bandwidth(gd)),
-        disturbance_bandwidth_analytic_rad_s=analytic,
-        slowest_time_constant_s=-1.0 / slow if slow < 0 else math.inf,
-        settling_time_2pct_s=float(control.step_info(gd, SettlingTimeThreshold=0.02)["SettlingTime"]),
-        noise_gain_peak=peak,
-        noise_gain_peak_frequency_rad_s=w_peak,
-        noise_gain_h2=_h2_norm(gn),
-        square_wave=square_wave_error_eso(beta, square_wave),
-        sample_time=sample_time,
-        discrete_pole_radius=radius,
-        notes=tuple(notes),
-        stable_continuous=stable_continuous,
-        order=n,
-        beta=beta,
-        design=design,
-    )
-
-
 @dataclass(frozen=True)
 class ObserverSweep:
     """Metrics of a family of gain choices (columns of equal length)."""
@@ -605,11 +295,26 @@ class ObserverSweep:
     values: np.ndarray
 
     def column(self, key: str) -> np.ndarray:
-        """One metric (a key of :meth:`ObserverAnalysis.to_dict`) over the sweep."""
+        """One metric (a key of :meth:`ObserverAnalysis.to_dict`) over the sweep.
+
+        Parameters
+        ----------
+        key : str
+            The metric.
+
+        Returns
+        -------
+        ndarray
+        """
         return np.array([a.to_dict()[key] for a in self.analyses], dtype=float)
 
     def to_dict(self) -> dict[str, Any]:
-        """Column-wise plain dict."""
+        """Column-wise plain dict.
+
+        Returns
+        -------
+        dict
+        """
         keys = (
             "beta1",
             "beta2",
@@ -680,7 +385,20 @@ def observer_sweep(
 def observer_grid(
     beta1_values: Sequence[float], beta2_values: Sequence[float], square_wave: SquareWaveSpec | None = None
 ) -> dict[str, np.ndarray]:
-    """Metrics on a (β1, β2) grid: arrays of shape (len(beta1), len(beta2))."""
+    """Metrics on a (β1, β2) grid: arrays of shape (len(beta1), len(beta2)).
+
+    Parameters
+    ----------
+    beta1_values, beta2_values : sequence of float
+        Grid axes (positive).
+    square_wave : SquareWaveSpec, optional
+        Square-wave test.
+
+    Returns
+    -------
+    dict
+        Metric name -> 2-D array, plus the axes ``beta1``, ``beta2``.
+    """
     b1s = _check_values(beta1_values, "beta1")
     b2s = _check_values(beta2_values, "beta2")
     keys = (
@@ -705,6 +423,15 @@ def observer_grid(
 
 def parse_sweep_range(text: str) -> np.ndarray:
     """Parse ``"LO:HI:N"`` into N log-spaced values from LO to HI (inclusive).
+
+    Parameters
+    ----------
+    text : str
+        ``"LO:HI:N"``.
+
+    Returns
+    -------
+    ndarray
 
     Raises
     ------
@@ -740,7 +467,12 @@ class Recommendation:
     table: tuple[dict[str, Any], ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form."""
+        """Plain-dict form.
+
+        Returns
+        -------
+        dict
+        """
         return {
             "bandwidth_rad_s": self.bandwidth,
             "beta1": self.gains.beta1,
@@ -756,6 +488,17 @@ def control_noise_peak(kf: float, beta1: float, beta2: float) -> float:
 
     K(s) = (K_f Δ + β2 s)/(s (s + β1)) is the controller with the ESO (u = −K y), P = 1/s;
     the controller's own direct path gives ‖K S‖∞ → K_f, the ESO adds to it.
+
+    Parameters
+    ----------
+    kf : float
+        Velocity-loop gain K_f.
+    beta1, beta2 : float
+        Observer gains.
+
+    Returns
+    -------
+    float
     """
     import control
 
@@ -799,6 +542,23 @@ def recommend_bandwidth(
 
     The smallest admissible ω_o is chosen because the noise in the estimate z2 itself
     grows as ω_o^1.5 (H2 norm β2/√(2β1) = ω_o^1.5/2).
+
+    Parameters
+    ----------
+    config : Config, optional
+        Robot and gains (default configuration).
+    v_ref : float
+        Straight-line speed of the tracking-loop checks.
+    square_wave : SquareWaveSpec, optional
+        Square-wave test.
+    separation, error_fraction, min_damping, control_noise_increase : float
+        Thresholds of rules 2, 1, 3 and 4.
+    candidates : sequence of float
+        Bandwidths tried, smallest first.
+
+    Returns
+    -------
+    Recommendation
     """
     from dmeda_ctrl.config import default_config
 

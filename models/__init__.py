@@ -3,10 +3,12 @@
 Modules
 -------
 plant        reduced differential-drive dynamics M̄ V̇ + Sᵀ(F + ε_d) = B̄ τ (paper Eq. 7-8)
-derivation   Lagrange derivation of M(q), V_m, B, A, S and the reduction with S(q)
+lagrange     Lagrangian mechanics of any system: M, Christoffel C, G, constraints -> ode(x, u, p)
+derivation   the robot's Lagrange derivation (M(q), V_m, B, A, S, the reduction with S(q))
 reference    line / circle / table reference trajectories, reference files
 disturbance  time-varying disturbance profiles and the CLI specs
-eso          linear and ``fal`` extended state observer (paper Eq. 9-11)
+eso          linear and ``fal`` extended state observer (paper Eq. 9-11), ESO design of any order
+adrc         linear ADRC around any ode(x, u, p) model
 kinematic    Kanayama kinematic controller and its exact time derivative (paper Eq. 12)
 velocity     pluggable velocity-controller interface and registry
 baselines    the paper's baselines PSO-GA-PID, ACO-NN, GA-SMC
@@ -45,8 +47,11 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "plant_rhs",
         "lumped_disturbance",
         "control_acceleration",
+        "reduced_yaw_inertia",
     ),
-    "derivation": ("DerivedRobotModel", "derive_robot", "christoffel_matrix", "lagrange_terms"),
+    "lagrange": ("LagrangianSystem", "MechanicalModel", "christoffel_matrix", "lagrange_terms"),
+    "derivation": ("DerivedRobotModel", "derive_robot"),
+    "adrc": ("ADRCLoop", "ADRCSimulation", "adrc_controller", "controller_gains"),
     "reference": (
         "REFERENCE_NAMES",
         "TABLE_KEYS",
@@ -83,7 +88,17 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "tracking_metrics",
     ),
     "plots": ("tracking_figure", "comparison_figure", "disturbance_figure", "save_figure"),
-    "eso": ("ESO_STATE_NAMES", "ESOModel", "eso_model", "eso_rhs", "fal", "eso_error_poles"),
+    "eso": (
+        "ESO_STATE_NAMES",
+        "ESOModel",
+        "eso_model",
+        "eso_rhs",
+        "fal",
+        "eso_error_poles",
+        "ESODesign",
+        "design_eso",
+        "bandwidth_gains",
+    ),
     "kinematic": (
         "KinematicModel",
         "kinematic_model",

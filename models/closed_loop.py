@@ -196,7 +196,7 @@ class ClosedLoopOptions:
             raise ModelError(f"use_eso must be True or False, got {self.use_eso!r}")
 
 
-def pade_delay(signal, xd, delay: float, order: int = 2):
+def pade_delay(signal: Any, xd: Any, delay: float, order: int = 2) -> tuple[Any, Any]:
     """Padé approximant of a pure delay on each entry of a vector signal.
 
     Parameters
@@ -315,7 +315,17 @@ class ClosedLoop:
         return float(self.reference.t0)
 
     def state_index(self, name: str) -> int:
-        """Index of state *name* (raises ModelError naming the valid ones)."""
+        """Index of state *name* (raises ModelError naming the valid ones).
+
+        Parameters
+        ----------
+        name : str
+            State name.
+
+        Returns
+        -------
+        int
+        """
         return self.states.index(name)
 
     def parameter_vector(self, values: Mapping[str, float] | None = None, **named: float) -> np.ndarray:
@@ -348,9 +358,12 @@ class ClosedLoop:
         at_rest : bool
             Start with V = 0 instead of the reference velocities (v_r, ω_r)(t0).
 
-        The ESO starts at ``z1 = V(0)``, ``z2 = 0``; controller states at their ``x0``;
-        Padé delay states at the steady state of the delayed signal's initial value (a
-        constant history before ``t0``).
+        Returns
+        -------
+        ndarray
+            The ESO starts at ``z1 = V(0)``, ``z2 = 0``; controller states at their ``x0``;
+            Padé delay states at the steady state of the delayed signal's initial value (a
+            constant history before ``t0``).
         """
         off = require_finite("initial_offset", initial_offset)
         dth = require_finite("heading_offset", heading_offset)
@@ -372,8 +385,22 @@ class ClosedLoop:
         """Number of channels of the delayed signal (2 torques or 4 command entries)."""
         return self.core.numel_in(4)
 
-    def delayed_output(self, x_core, t: float | None = None, p=None) -> np.ndarray:
-        """Value of the signal entering the delay (commanded torque or ``(V_c, V̇_c)``)."""
+    def delayed_output(self, x_core: Any, t: float | None = None, p: Any = None) -> np.ndarray:
+        """Value of the signal entering the delay (commanded torque or ``(V_c, V̇_c)``).
+
+        Parameters
+        ----------
+        x_core : array_like
+            Core states (extra delay states are ignored).
+        t : float, optional
+            Time (default :attr:`t0`).
+        p : array_like, optional
+            Parameters (default :attr:`p0`).
+
+        Returns
+        -------
+        ndarray
+        """
         t = self.t0 if t is None else t
         p = self.p0 if p is None else p
         x_core = np.asarray(x_core, dtype=float)[: self.n_core]
@@ -381,8 +408,22 @@ class ClosedLoop:
             self.core(x_core, t, p, np.zeros(2), np.zeros(self.delay_width))[1], dtype=float
         ).ravel()
 
-    def rhs(self, x, t: float, p=None) -> np.ndarray:
-        """Numeric ``ẋ`` (NumPy in/out)."""
+    def rhs(self, x: Any, t: float, p: Any = None) -> np.ndarray:
+        """Numeric ``ẋ`` (NumPy in/out).
+
+        Parameters
+        ----------
+        x : array_like
+            State.
+        t : float
+            Time [s].
+        p : array_like, optional
+            Parameters (default :attr:`p0`).
+
+        Returns
+        -------
+        ndarray
+        """
         p = self.p0 if p is None else p
         return np.asarray(self.f(x, t, p), dtype=float).ravel()
 

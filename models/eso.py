@@ -83,7 +83,7 @@ ESO_STATES = Layout.concat(
 ESO_STATE_NAMES = ESO_STATES.names
 
 
-def fal(e, alpha: float, delta: float):
+def fal(e: Any, alpha: float, delta: float) -> Any:
     """Han's nonlinear gain ``fal(e, α, δ)`` as a CasADi expression (or a float).
 
     Parameters
@@ -112,7 +112,7 @@ def fal(e, alpha: float, delta: float):
     return ca.if_else(ca.fabs(e) > delta, power, linear)
 
 
-def eso_rhs(z, y, u, beta1, beta2, alpha: float = 1.0, delta: float = 0.01):
+def eso_rhs(z: Any, y: Any, u: Any, beta1: Any, beta2: Any, alpha: float = 1.0, delta: float = 0.01) -> Any:
     """Observer dynamics ``ż`` (4,) as a CasADi expression.
 
     Parameters
@@ -127,6 +127,11 @@ def eso_rhs(z, y, u, beta1, beta2, alpha: float = 1.0, delta: float = 0.01):
         Observer gains (may be symbolic, e.g. closed-loop parameters).
     alpha, delta : float
         ``fal`` shape (structural, numeric).
+
+    Returns
+    -------
+    casadi expression (4,)
+        ``ż``.
     """
     z1, z2 = z[0:2], z[2:4]
     e = z1 - y
@@ -136,7 +141,18 @@ def eso_rhs(z, y, u, beta1, beta2, alpha: float = 1.0, delta: float = 0.01):
 
 
 def eso_error_poles(beta1: float, beta2: float) -> np.ndarray:
-    """Poles of the linear ESO error dynamics: roots of ``s² + β1 s + β2`` (sorted)."""
+    """Poles of the linear ESO error dynamics: roots of ``s² + β1 s + β2`` (sorted).
+
+    Parameters
+    ----------
+    beta1, beta2 : float
+        Observer gains.
+
+    Returns
+    -------
+    ndarray of complex
+        Sorted by real part.
+    """
     roots = np.roots([1.0, float(beta1), float(beta2)])
     return roots[np.argsort(roots.real)]
 
@@ -168,11 +184,29 @@ class ESOModel:
         """Poles of the error dynamics in the linear zone (per channel, both equal).
 
         For ``α < 1`` the effective ``β2·δ^(α−1)`` of the linear zone is used.
+
+        Returns
+        -------
+        ndarray of complex
         """
         return eso_error_poles(self.gains.beta1, self.gains.linear_zone_beta2)
 
-    def x0(self, velocity=(0.0, 0.0), disturbance=(0.0, 0.0)) -> np.ndarray:
-        """Initial observer state from a velocity and a disturbance guess."""
+    def x0(
+        self, velocity: Sequence[float] = (0.0, 0.0), disturbance: Sequence[float] = (0.0, 0.0)
+    ) -> np.ndarray:
+        """Initial observer state from a velocity and a disturbance guess.
+
+        Parameters
+        ----------
+        velocity : sequence of 2 float
+            Estimate of (v, ω).
+        disturbance : sequence of 2 float
+            Estimate of the lumped disturbance on (v, ω).
+
+        Returns
+        -------
+        ndarray (4,)
+        """
         return np.array([*velocity, *disturbance], dtype=float)
 
 

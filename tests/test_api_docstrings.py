@@ -19,12 +19,8 @@ from numpydoc.docscrape import FunctionDoc
 #: Modules whose public API is not yet fully documented (remove a module once it passes).
 PENDING: frozenset[str] = frozenset(
     {
-        "dmeda_ctrl.analysis.error_models",
-        "dmeda_ctrl.analysis.linearisation",
         "dmeda_ctrl.analysis.loops",
-        "dmeda_ctrl.analysis.observer",
         "dmeda_ctrl.analysis.observer_sim",
-        "dmeda_ctrl.analysis.stability",
         "dmeda_ctrl.bench.control",
         "dmeda_ctrl.bench.exp_control",
         "dmeda_ctrl.bench.exp_planning",
@@ -48,10 +44,6 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.fmu.simulate",
         "dmeda_ctrl.io",
         "dmeda_ctrl.models.benchmark",
-        "dmeda_ctrl.models.closed_loop",
-        "dmeda_ctrl.models.derivation",
-        "dmeda_ctrl.models.eso",
-        "dmeda_ctrl.models.plant",
         "dmeda_ctrl.models.results",
         "dmeda_ctrl.models.simulate",
         "dmeda_ctrl.optim.acor",

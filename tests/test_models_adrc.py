@@ -12,7 +12,7 @@ from scipy.integrate import solve_ivp
 
 from dmeda_ctrl.analysis import linearise
 from dmeda_ctrl.analysis.linearisation import linearise_function
-from dmeda_ctrl.analysis.observer import _analyse_general, analyse_observer, observer_sweep
+from dmeda_ctrl.analysis.observer import analyse_design, analyse_observer, observer_sweep
 from dmeda_ctrl.config import ESOGains
 from dmeda_ctrl.errors import ConfigError, ModelError
 from dmeda_ctrl.models.adrc import adrc_controller, controller_gains
@@ -99,7 +99,7 @@ def test_observer_study_accepts_designs():
     a, b, g = (
         analyse_observer(d2).to_dict(),
         analyse_observer(ESOGains.paper()).to_dict(),
-        _analyse_general(d2, None, None).to_dict(),
+        analyse_design(d2, None, None).to_dict(),
     )
     for key in (
         "disturbance_bandwidth_rad_s",
