@@ -194,6 +194,31 @@ class ErrorLoop:
     state_names: tuple[str, ...] = TRACKING_STATE_NAMES
 
 
+def _static_controller(name: str, config: Config) -> Any:
+    """The velocity controller *name*; the error models need a static one (no states)."""
+    from dmeda_ctrl.models.velocity import get_velocity_controller
+
+    ctrl = get_velocity_controller(name, config)
+    if ctrl.n_states:
+        raise AnalysisError(
+            f"controller {name!r} has internal states; the error model supports static velocity controllers (dme-da)"
+        )
+    return ctrl
+
+
+def _steady_state(
+    plant: Any, p: ca.DM, v_ref: float, omega_ref: float, heading: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Steady state on the reference (e = 0, V = V_r, z = (V_r, x_t)) and ∂(M̄⁻¹B̄τ)/∂τ."""
+    tau0 = ca.SX.sym("tau", 2)
+    jac = ca.Function("m", [tau0], [ca.jacobian(plant.control_acc(tau0, p), tau0)])
+    macc = np.asarray(ca.densify(jac(ca.DM.zeros(2))), dtype=float)
+    xt = np.asarray(
+        plant.disturbance(ca.vertcat(0.0, 0.0, heading, v_ref, omega_ref), p, ca.DM.zeros(5)), dtype=float
+    ).ravel()
+    return np.array([0.0, 0.0, 0.0, v_ref, omega_ref, v_ref, omega_ref, xt[0], xt[1]]), macc
+
+
 def tracking_error_loop(
     config: Config | None = None,
     v_ref: float = 0.5,
@@ -232,35 +257,24 @@ def tracking_error_loop(
     from dmeda_ctrl.models.eso import eso_model
     from dmeda_ctrl.models.kinematic import kinematic_model
     from dmeda_ctrl.models.plant import plant_model
-    from dmeda_ctrl.models.velocity import get_velocity_controller
 
     config = config or default_config()
     gains = eso or config.eso
     v_ref, omega_ref = _finite("v_ref", v_ref), _finite("omega_ref", omega_ref)
     heading = _finite("heading", heading)
     kin = kinematic_model(config.kinematic)
-    ctrl = get_velocity_controller(controller, config)
-    if ctrl.n_states:
-        raise AnalysisError(
-            f"controller {controller!r} has internal states; the error model "
-            "supports static velocity controllers (dme-da)"
-        )
+    ctrl = _static_controller(controller, config)
     obs = eso_model(gains)
     plant = plant_model(config.robot)
     p = ca.DM(plant.p0)
     ref = _reference(v_ref, omega_ref, heading)
 
-    x = ca.SX.sym("x", 9)
-    w = ca.SX.sym("w", 5)
-    tau_p = ca.SX.sym("tau_p", 2)
+    x, w, tau_p = ca.SX.sym("x", 9), ca.SX.sym("w", 5), ca.SX.sym("tau_p", 2)
     e, vel, z = x[0:3], x[3:5], x[5:9]
     q = _pose_from_errors(e, ref)
-    if outer_loop:
-        vc = kin.f(q, ref)
-        dvc = kin.rate(q, vel, ref)
-    else:  # velocity loop alone: constant command V_c = (v_r, omega_r)
-        vc = ca.vertcat(v_ref, omega_ref)
-        dvc = ca.DM.zeros(2)
+    # without the outer loop: the velocity loop alone, constant command V_c = (v_r, omega_r)
+    vc = kin.f(q, ref) if outer_loop else ca.vertcat(v_ref, omega_ref)
+    dvc = kin.rate(q, vel, ref) if outer_loop else ca.DM.zeros(2)
     tau_c = ctrl.function(ca.SX(0, 1), vel, vc, dvc, z, ca.DM(ctrl.p0))[0]
     zdot = obs.f(z, vel, plant.control_acc(tau_c, p))  # the ESO sees the commanded torque
 
@@ -273,15 +287,7 @@ def tracking_error_loop(
     open_f = ca.Function(
         "tracking_error_open", [x, tau_p, w], [rhs(tau_p), tau_c], ["x", "tau_p", "w"], ["xdot", "tau_c"]
     )
-    acc = plant.control_acc
-    tau0 = ca.SX.sym("tau", 2)
-    macc = np.asarray(
-        ca.densify(ca.Function("m", [tau0], [ca.jacobian(acc(tau0, p), tau0)])(ca.DM.zeros(2))), dtype=float
-    )
-    xt = np.asarray(
-        plant.disturbance(ca.vertcat(0.0, 0.0, heading, v_ref, omega_ref), p, ca.DM.zeros(5)), dtype=float
-    ).ravel()
-    x0 = np.array([0.0, 0.0, 0.0, v_ref, omega_ref, v_ref, omega_ref, xt[0], xt[1]])
+    x0, macc = _steady_state(plant, p, v_ref, omega_ref, heading)
     return ErrorLoop(
         f=f,
         x0=x0,

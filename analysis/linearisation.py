@@ -364,6 +364,30 @@ def _names_for(
     return None
 
 
+def _all_names(
+    function: ca.Function,
+    layouts: Mapping[str, Layout],
+    states: str,
+    inputs: Sequence[str],
+    outputs: Any,
+    given: tuple[Any, Any, Any],
+    ny: int,
+) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
+    """State, input and output names: given ones, else the layouts', else ``name[i]``."""
+    names = _io_names(function, "in")
+    nx = function.numel_in(names.index(states))
+    in_sizes = [function.numel_in(names.index(n)) for n in inputs]
+    default_in = tuple(f"{n}[{i}]" if s > 1 else n for n, s in zip(inputs, in_sizes) for i in range(s))
+    sn = _signal_names(_names_for(given[0], layouts, [states]), states, nx, "state")
+    given_in = _names_for(given[1], layouts, inputs)
+    iname = default_in if given_in is None else _signal_names(given_in, "u", sum(in_sizes), "input")
+    if given[2] is None:
+        oname = sn if outputs is None else _signal_names(None, "y", ny, "output")
+    else:
+        oname = _signal_names(_names_for(given[2], {}, []), "y", ny, "output")
+    return sn, iname, oname
+
+
 def linearise_function(
     function: Any,
     point: Mapping[str, Any],
@@ -425,17 +449,9 @@ def linearise_function(
     A, B, C, D = (
         np.asarray(ca.densify(vals[k]), dtype=float).reshape(ca.densify(vals[k]).shape) for k in "ABCD"
     )
-    nu, ny = B.shape[1], C.shape[0]
-    in_sizes = [function.numel_in(names.index(n)) for n in inputs]
-    default_in = [f"{n}[{i}]" if s > 1 else n for n, s in zip(inputs, in_sizes) for i in range(s)]
-    sn = _signal_names(_names_for(state_names, layouts, [states]), states, nx, "state")
-    given_in = _names_for(input_names, layouts, inputs)
-    iname = tuple(default_in) if given_in is None else _signal_names(given_in, "u", nu, "input")
-    out_given = None if output_names is None else _names_for(output_names, {}, [])
-    if out_given is None:
-        oname = sn if outputs is None else _signal_names(None, "y", ny, "output")
-    else:
-        oname = _signal_names(out_given, "y", ny, "output")
+    sn, iname, oname = _all_names(
+        function, layouts, states, inputs, outputs, (state_names, input_names, output_names), C.shape[0]
+    )
     return LinearisationResult(
         A=_freeze(A),
         B=_freeze(B),

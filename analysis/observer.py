@@ -458,7 +458,26 @@ def parse_sweep_range(text: str) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Recommendation:
-    """A recommended ESO bandwidth, the rules it satisfies and the candidates' numbers."""
+    """A recommended ESO bandwidth, the rules it satisfies and the candidates' numbers.
+
+    The observer design rules:
+
+    1. estimation speed: the exact linear square-wave error outside the edge windows is
+       at most ``error_fraction`` of the edge height;
+    2. separation: ω_o ≥ ``separation`` × the fastest natural frequency of the kinematic
+       loop at ``v_ref`` (the ESO must follow the disturbance changes caused by the
+       robot's own motion);
+    3. small-signal damping: the linearised full tracking loop (with friction) has every
+       damping ratio ≥ ``min_damping``. A slow ESO lags behind the linearised yaw
+       friction F_θ/(I v_s) and erodes the lateral mode's damping (for ω_o ≈ 3–12 rad/s
+       with the paper's robot the loop is small-signal unstable and the nonlinear loop
+       settles into a friction limit cycle);
+    4. control noise: the ESO raises the controller's measured-velocity noise gain
+       ‖K S‖∞ by at most ``control_noise_increase`` over K_f.
+
+    The smallest admissible ω_o is chosen because the noise in the estimate z2 itself
+    grows as ω_o^1.5 (H2 norm β2/√(2β1) = ω_o^1.5/2).
+    """
 
     bandwidth: float
     gains: ESOGains
@@ -525,23 +544,7 @@ def recommend_bandwidth(
 ) -> Recommendation:
     """Smallest candidate ω_o (β1 = 2ω_o, β2 = ω_o²) meeting the observer design rules.
 
-    Rules
-    -----
-    1. estimation speed: the exact linear square-wave error outside the edge windows is
-       at most ``error_fraction`` of the edge height;
-    2. separation: ω_o ≥ ``separation`` × the fastest natural frequency of the kinematic
-       loop at ``v_ref`` (the ESO must follow the disturbance changes caused by the
-       robot's own motion);
-    3. small-signal damping: the linearised full tracking loop (with friction) has every
-       damping ratio ≥ ``min_damping``. A slow ESO lags behind the linearised yaw
-       friction F_θ/(I v_s) and erodes the lateral mode's damping (for ω_o ≈ 3–12 rad/s
-       with the paper's robot the loop is small-signal unstable and the nonlinear loop
-       settles into a friction limit cycle);
-    4. control noise: the ESO raises the controller's measured-velocity noise gain
-       ‖K S‖∞ by at most ``control_noise_increase`` over K_f.
-
-    The smallest admissible ω_o is chosen because the noise in the estimate z2 itself
-    grows as ω_o^1.5 (H2 norm β2/√(2β1) = ω_o^1.5/2).
+    The rules are those of :class:`Recommendation`.
 
     Parameters
     ----------
@@ -568,31 +571,24 @@ def recommend_bandwidth(
     config = config or default_config()
     spec = square_wave or SquareWaveSpec()
     kf = min(config.dynamic.kv, config.dynamic.komega)
-    tb = float(np.abs(straight_line_kinematic_poles(config.kinematic, v_ref)).max())
-    jump = spec.amplitude * (2.0 if spec.symmetric else 1.0)
+    crit = {
+        "tracking_bandwidth_rad_s": float(
+            np.abs(straight_line_kinematic_poles(config.kinematic, v_ref)).max()
+        ),
+        "velocity_gain": kf,
+        "separation": separation,
+        "error_fraction": error_fraction,
+        "min_damping": min_damping,
+        "control_noise_increase": control_noise_increase,
+        "v_ref": v_ref,
+        "jump": spec.amplitude * (2.0 if spec.symmetric else 1.0),
+    }
     table = []
     chosen = None
     for w in sorted(_check_values(candidates, "candidates")):
         a = analyse_observer(ESOGains.from_bandwidth(float(w)), square_wave=spec)
         zeta = stability(tracking_error_model(config, v_ref=v_ref, eso=a.gains), lyapunov=False).min_damping
-        ksp = control_noise_peak(kf, a.beta1, a.beta2)
-        row = {
-            "bandwidth_rad_s": float(w),
-            "square_wave_error_linear": a.square_wave.max_outside_windows,
-            "tracking_loop_min_damping": zeta,
-            "control_noise_peak": ksp,
-            "z2_noise_peak": a.noise_gain_peak,
-            "z2_noise_h2": a.noise_gain_h2,
-            "rule_speed": a.square_wave.max_outside_windows <= error_fraction * jump,
-            "rule_separation": w >= separation * tb,
-            "rule_damping": zeta >= min_damping,
-            "rule_control_noise": ksp <= (1.0 + control_noise_increase) * kf,
-        }
-        for k in ("rule_speed", "rule_separation", "rule_damping", "rule_control_noise"):
-            row[k] = bool(row[k])
-        row["admissible"] = all(
-            row[k] for k in ("rule_speed", "rule_separation", "rule_damping", "rule_control_noise")
-        )
+        row = _candidate_row(float(w), a, zeta, control_noise_peak(kf, a.beta1, a.beta2), crit)
         table.append(row)
         if chosen is None and row["admissible"]:
             chosen = (a, row)
@@ -602,30 +598,53 @@ def recommend_bandwidth(
             "(separation, error_fraction, min_damping, control_noise_increase)"
         )
     a, row = chosen
-    w = row["bandwidth_rad_s"]
-    reasons = (
+    jump = crit.pop("jump")
+    return Recommendation(
+        bandwidth=float(row["bandwidth_rad_s"]),
+        gains=a.gains,
+        reasons=_reasons(a, row, spec, jump, crit),
+        table=tuple(table),
+        criteria=crit,
+    )
+
+
+_RULES = ("rule_speed", "rule_separation", "rule_damping", "rule_control_noise")
+
+
+def _candidate_row(
+    w: float, a: ObserverAnalysis, zeta: float, ksp: float, crit: dict[str, float]
+) -> dict[str, Any]:
+    """One row of the recommendation table: the candidate's numbers and the four rules."""
+    kf = crit["velocity_gain"]
+    row: dict[str, Any] = {
+        "bandwidth_rad_s": w,
+        "square_wave_error_linear": a.square_wave.max_outside_windows,
+        "tracking_loop_min_damping": zeta,
+        "control_noise_peak": ksp,
+        "z2_noise_peak": a.noise_gain_peak,
+        "z2_noise_h2": a.noise_gain_h2,
+        "rule_speed": bool(a.square_wave.max_outside_windows <= crit["error_fraction"] * crit["jump"]),
+        "rule_separation": bool(w >= crit["separation"] * crit["tracking_bandwidth_rad_s"]),
+        "rule_damping": bool(zeta >= crit["min_damping"]),
+        "rule_control_noise": bool(ksp <= (1.0 + crit["control_noise_increase"]) * kf),
+    }
+    row["admissible"] = all(row[k] for k in _RULES)
+    return row
+
+
+def _reasons(
+    a: ObserverAnalysis, row: dict[str, Any], spec: SquareWaveSpec, jump: float, crit: dict[str, float]
+) -> tuple[str, ...]:
+    """Why the chosen candidate meets each rule (one line per rule)."""
+    w, kf, inc = row["bandwidth_rad_s"], crit["velocity_gain"], crit["control_noise_increase"]
+    return (
         f"speed: square-wave error outside the {spec.edge_window:g} s windows "
-        f"{a.square_wave.max_outside_windows:.3g} m/s^2 <= {error_fraction:.0%} of the {jump:g} m/s^2 edge",
-        f"separation: omega_o = {w:g} rad/s >= {separation:g} x kinematic-loop natural frequency {tb:.3g} rad/s",
+        f"{a.square_wave.max_outside_windows:.3g} m/s^2 <= {crit['error_fraction']:.0%} of the {jump:g} m/s^2 edge",
+        f"separation: omega_o = {w:g} rad/s >= {crit['separation']:g} x kinematic-loop natural frequency "
+        f"{crit['tracking_bandwidth_rad_s']:.3g} rad/s",
         f"damping: smallest damping ratio of the linearised tracking loop {row['tracking_loop_min_damping']:.3g} "
-        f">= {min_damping:g}",
-        f"control noise: ||K S||inf = {row['control_noise_peak']:.4g} <= (1 + {control_noise_increase:g}) K_f "
-        f"= {(1 + control_noise_increase) * kf:.4g}",
+        f">= {crit['min_damping']:g}",
+        f"control noise: ||K S||inf = {row['control_noise_peak']:.4g} <= (1 + {inc:g}) K_f = {(1 + inc) * kf:.4g}",
         f"smallest admissible candidate: z2 noise grows as omega_o^1.5 (H2 = {a.noise_gain_h2:.3g}, "
         f"peak beta2/beta1 = {a.noise_gain_peak:.3g} 1/s)",
-    )
-    return Recommendation(
-        bandwidth=float(w),
-        gains=a.gains,
-        reasons=reasons,
-        table=tuple(table),
-        criteria={
-            "tracking_bandwidth_rad_s": tb,
-            "velocity_gain": kf,
-            "separation": separation,
-            "error_fraction": error_fraction,
-            "min_damping": min_damping,
-            "control_noise_increase": control_noise_increase,
-            "v_ref": v_ref,
-        },
     )

@@ -3,7 +3,8 @@
 Modules
 -------
 plant        reduced differential-drive dynamics M̄ V̇ + Sᵀ(F + ε_d) = B̄ τ (paper Eq. 7-8)
-lagrange     Lagrangian mechanics of any system: M, Christoffel C, G, constraints -> ode(x, u, p)
+lagrange     Lagrangian mechanics of any system: T, V, D, constraints -> MechanicalModel
+mechanics    MechanicalModel: M, Christoffel C, G, B, A, S, reduced dynamics, ode(x, u, p)
 derivation   the robot's Lagrange derivation (M(q), V_m, B, A, S, the reduction with S(q))
 reference    line / circle / table reference trajectories, reference files
 disturbance  time-varying disturbance profiles and the CLI specs
@@ -49,7 +50,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "control_acceleration",
         "reduced_yaw_inertia",
     ),
-    "lagrange": ("LagrangianSystem", "MechanicalModel", "christoffel_matrix", "lagrange_terms"),
+    "lagrange": ("LagrangianSystem",),
+    "mechanics": ("MechanicalModel", "christoffel_matrix", "lagrange_terms", "kkt_solution"),
     "derivation": ("DerivedRobotModel", "derive_robot"),
     "adrc": ("ADRCLoop", "ADRCSimulation", "adrc_controller", "controller_gains"),
     "reference": (

@@ -63,7 +63,8 @@ import numpy as np
 
 from dmeda_ctrl.config import RobotParameters
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.models.lagrange import LagrangianSystem, MechanicalModel, christoffel_matrix, lagrange_terms
+from dmeda_ctrl.models.lagrange import LagrangianSystem
+from dmeda_ctrl.models.mechanics import MechanicalModel, christoffel_matrix, lagrange_terms
 from dmeda_ctrl.models.plant import PLANT_DISTURBANCES, PLANT_PARAMETERS
 from dmeda_ctrl.options import require_finite
 
@@ -145,6 +146,14 @@ def _symbols(names: Sequence[str]) -> ca.SX:
     return ca.vertcat(*[ca.SX.sym(n) for n in names])
 
 
+def _friction_and_disturbance(p: ca.SX, qdot: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """Smooth Coulomb friction ``F_c ⊙ tanh(q̇/v_s)`` and the constant disturbance ε_d."""
+    ps = PLANT_PARAMETERS.split(p)
+    fc = ca.vertcat(ps["friction_x"], ps["friction_y"], ps["friction_theta"])
+    eps_d = ca.vertcat(ps["disturbance_x"], ps["disturbance_y"], ps["disturbance_theta"])
+    return fc * ca.tanh(qdot / ps["friction_smoothing"]), eps_d
+
+
 def _robot_system(q: ca.SX, qdot: ca.SX, V: ca.SX, u: ca.SX, p: ca.SX, a: Any) -> LagrangianSystem:
     """The robot as a :class:`LagrangianSystem`: T, wheel forces, no-slip constraint, S(q)."""
     ps = PLANT_PARAMETERS.split(p)
@@ -166,8 +175,7 @@ def _robot_system(q: ca.SX, qdot: ca.SX, V: ca.SX, u: ca.SX, p: ca.SX, a: Any) -
         ca.horzcat(ca.sin(theta), a * ca.cos(theta)),
         ca.horzcat(0, 1),
     )
-    fc = ca.vertcat(ps["friction_x"], ps["friction_y"], ps["friction_theta"])
-    eps_d = ca.vertcat(ps["disturbance_x"], ps["disturbance_y"], ps["disturbance_theta"])
+    F, eps_d = _friction_and_disturbance(p, qdot)
     return LagrangianSystem(
         q,
         qdot,
@@ -176,7 +184,7 @@ def _robot_system(q: ca.SX, qdot: ca.SX, V: ca.SX, u: ca.SX, p: ca.SX, a: Any) -
         input_map=ca.horzcat(B, -ca.SX.eye(3)),  # (τ, extra generalised disturbance force)
         constraints=A,
         parameters=(p, PLANT_PARAMETERS),
-        forces=-(fc * ca.tanh(qdot / ps["friction_smoothing"]) + eps_d),
+        forces=-(F + eps_d),
         null_space=S,
         reduced_velocities=V,
     )
@@ -204,8 +212,6 @@ def derive_robot(
     -------
     DerivedRobotModel
     """
-    if reference_offset is not None and not isinstance(reference_offset, (int, float, np.floating)):
-        raise ModelError(f"reference_offset must be a number or None, got {reference_offset!r}")
     a_val = (
         None if reference_offset is None else require_finite("reference_offset", reference_offset, ModelError)
     )
@@ -215,11 +221,8 @@ def derive_robot(
     w, p = _symbols(PLANT_DISTURBANCES.names), _symbols(PLANT_PARAMETERS.names)
     d = PLANT_PARAMETERS.split(p)["com_offset"]
     mech = _robot_system(q, qdot, V, ca.vertcat(tau, w[0:3]), p, d if a_val is None else a_val).derive()
-    ps = PLANT_PARAMETERS.split(p)
-    fc = ca.vertcat(ps["friction_x"], ps["friction_y"], ps["friction_theta"])
-    eps_d = ca.vertcat(ps["disturbance_x"], ps["disturbance_y"], ps["disturbance_theta"])
+    F, eps_d = _friction_and_disturbance(p, qdot)
     S = mech.S
-    F = fc * ca.tanh(qdot / ps["friction_smoothing"])
     F_bar = S.T @ ca.substitute(F, qdot, S @ V)
     Vdot = mech.nu_dot + w[3:5]  # added accelerations act on V̇ directly
     # ... and enter the full model as the generalised force M S a (Sᵀ M S a = M̄ a)
