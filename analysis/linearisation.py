@@ -446,9 +446,10 @@ def linearise_function(
     num = _numeric_point(function, point)
     jac = _jacobian_function(function, states, inputs, derivative, outputs)
     vals = jac.call({k: ca.DM(v) for k, v in num.items()})
-    A, B, C, D = (
-        np.asarray(ca.densify(vals[k]), dtype=float).reshape(ca.densify(vals[k]).shape) for k in "ABCD"
-    )
+    mats: list[np.ndarray] = [
+        np.asarray(ca.densify(vals[k]), dtype=float).reshape(vals[k].shape) for k in "ABCD"
+    ]
+    A, B, C, D = mats
     sn, iname, oname = _all_names(
         function, layouts, states, inputs, outputs, (state_names, input_names, output_names), C.shape[0]
     )
@@ -672,9 +673,9 @@ def function_jacobians(
     syms = {n: ca.MX.sym(n, function.size_in(i)) for i, n in enumerate(names)}
     y = ca.vec(function.call(syms)[output])
     jac = ca.Function("jac", [syms[n] for n in names], [y] + [ca.jacobian(y, ca.vec(syms[n])) for n in wrt])
-    vals = jac(*[ca.DM(num[n]) for n in names])
-    vals = vals if isinstance(vals, (list, tuple)) else [vals]
-    out = {"value": np.asarray(vals[0], dtype=float).ravel()}
+    res = jac(*[ca.DM(num[n]) for n in names])
+    vals: list[Any] = list(res) if isinstance(res, (list, tuple)) else [res]
+    out: dict[str, np.ndarray] = {"value": np.asarray(vals[0], dtype=float).ravel()}
     for n, v in zip(wrt, vals[1:]):
         out[n] = np.asarray(ca.densify(v), dtype=float).reshape(v.shape)
     return out

@@ -330,7 +330,7 @@ class ObserverSweep:
         return out
 
 
-def _check_values(values: Sequence[float], name: str) -> np.ndarray:
+def _check_values(values: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
     arr = np.asarray(values, dtype=float).ravel()
     if arr.size == 0:
         raise AnalysisError(f"empty sweep of {name}")
@@ -340,7 +340,7 @@ def _check_values(values: Sequence[float], name: str) -> np.ndarray:
 
 
 def observer_sweep(
-    bandwidths: Sequence[float],
+    bandwidths: Sequence[float] | np.ndarray,
     alpha: float = 1.0,
     delta: float = 0.01,
     square_wave: SquareWaveSpec | None = None,
@@ -601,7 +601,7 @@ def recommend_bandwidth(
     jump = crit.pop("jump")
     return Recommendation(
         bandwidth=float(row["bandwidth_rad_s"]),
-        gains=a.gains,
+        gains=ESOGains.from_bandwidth(float(row["bandwidth_rad_s"])),
         reasons=_reasons(a, row, spec, jump, crit),
         table=tuple(table),
         criteria=crit,

@@ -105,6 +105,7 @@ class ObserverAnalysis:
             For a design of order n > 2 ``beta1``/``beta2`` are its first two gains and
             ``beta`` lists all of them.
         """
+        alpha: Any
         if self.gains is not None:
             b1, b2, alpha, delta = self.gains.beta1, self.gains.beta2, self.gains.alpha, self.gains.delta
         else:

@@ -310,7 +310,7 @@ def config_from_dict(data: Mapping[str, Any]) -> Config:
     if not isinstance(data, Mapping):
         raise ConfigError("configuration must be a table of sections")
     check_unknown(data, list(_SECTIONS), "configuration (top level)")
-    parts = {}
+    parts: dict[str, Any] = {}
     for name, cls in _SECTIONS.items():
         section = data.get(name, {})
         if not isinstance(section, Mapping):

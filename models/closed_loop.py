@@ -342,7 +342,7 @@ class ClosedLoop:
         -------
         ndarray
         """
-        return self.parameters.vector(values, **named)
+        return self.parameters.vector({**dict(values or {}), **named})
 
     def x0(
         self, initial_offset: float = 0.0, heading_offset: float = 0.0, at_rest: bool = False

@@ -45,7 +45,7 @@ def christoffel_matrix(mass_matrix: ca.SX, q: ca.SX, qdot: ca.SX) -> ca.SX:
     cm = ca.SX.zeros(n, n)
     for k in range(n):
         for j in range(n):
-            acc = 0
+            acc: ca.SX = ca.SX(0)
             for i in range(n):
                 acc += 0.5 * (dm[j][k, i] + dm[i][k, j] - dm[j][i, k]) * qdot[i]
             cm[k, j] = acc

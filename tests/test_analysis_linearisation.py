@@ -301,7 +301,15 @@ def test_closed_loop_statespace_uses_layout_names():
     plant = plant_model()
     point = {"x": [0, 0, 0, 0.5, 0], "u": [0, 0], "p": plant.p0, "w": np.zeros(5)}
     sys = linearise_function(plant, point, inputs=("u", "w")).to_statespace()
-    assert sys.input_labels == ["tau_r", "tau_l", "force_x", "force_y", "force_theta", "accel_v", "accel_omega"]
+    assert sys.input_labels == [
+        "tau_r",
+        "tau_l",
+        "force_x",
+        "force_y",
+        "force_theta",
+        "accel_v",
+        "accel_omega",
+    ]
 
 
 def test_stability_and_margins_on_the_cartpole_adrc_loop():
