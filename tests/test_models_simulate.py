@@ -158,7 +158,7 @@ def test_torque_limit_and_eso_switch():
         ({"duration": 1.0, "dt": 2.0}, ModelError, "must not exceed the duration"),
         ({"duration": 1.0, "method": "euler"}, ModelError, "method must be one of rk4, cvodes"),
         ({"duration": 1.0, "x0": np.zeros(3)}, ModelError, "x0 must be 9 finite numbers"),
-        ({"duration": 1.0, "p": np.full(18, np.nan)}, ModelError, "p must be 18 finite numbers"),
+        ({"duration": 1.0, "p": np.full(18, np.nan)}, ModelError, "p must be 19 finite numbers"),
         ({"duration": 1.0, "delay_method": "smith"}, ModelError, "delay_method"),
     ],
 )
