@@ -29,56 +29,108 @@ import math
 import numpy as np
 
 from ._numba import njit
-from .astar import cost_to_go, octile_field
+from .astar import _heur, cost_to_go
+from .base import ORACLE, canonical_heuristic
 from .grid import GridMap
+from .localsearch import LocalSearch
+from .postprocess import direction_lookup, path_length_indices, rasterize, remove_loops, shortcut
 
 __all__ = ["heuristic_log_eta", "Colony", "walk_ants", "evaporate_deposit", "deposit_many"]
 
 
 @njit(cache=True)
-def _log_eta_kernel(nbr, cost, h, mode, epsilon, out):
-    """mode 0: log 1/d; 1: log 1/(d + h_j); 2: log 1/(max(d + h_j - h_i, 0) + eps); -inf if impossible."""
+def _geometric_log_eta_kernel(w, h, d, dirs, cost, goal, mode, epsilon, out):
+    """log η from the geometry alone, with h the octile distance to *goal*.
+
+    mode 0: log 1/d_k; 1: log 1/(d_k + h_j); 2: log 1/(max(d_k + h_j − h_i, 0) + ε).
+
+    j is the cell one step in direction k; moves that leave the box are -inf.  The map's
+    obstacles are not read: the walk checks each move against the neighbour table itself.
+    """
+    ndim = dirs.shape[1]
+    n_dirs = dirs.shape[0]
+    for i in range(out.shape[0]):
+        x = i % w
+        y = (i // w) % h
+        z = i // (w * h) if ndim == 3 else 0
+        hi = _heur(i, goal, w, h, ndim)
+        for k in range(n_dirs):
+            xx = x + dirs[k, 0]
+            yy = y + dirs[k, 1]
+            zz = z + dirs[k, 2] if ndim == 3 else 0
+            if xx < 0 or xx >= w or yy < 0 or yy >= h or zz < 0 or zz >= d:
+                out[i, k] = -np.inf
+            elif mode == 0:
+                out[i, k] = -math.log(cost[k])
+            else:
+                j = (zz * h + yy) * w + xx
+                hj = _heur(j, goal, w, h, ndim)
+                if mode == 1:
+                    out[i, k] = -math.log(cost[k] + hj)
+                else:
+                    out[i, k] = -math.log(max(cost[k] + hj - hi, 0.0) + epsilon)
+
+
+@njit(cache=True)
+def _detour_log_eta_kernel(nbr, cost, field, epsilon, out):
+    """Oracle: log 1/(max(d + h_j − h_i, 0) + ε) with the exact cost-to-go h; -inf if impossible."""
     n, n_dirs = nbr.shape
     for i in range(n):
         for k in range(n_dirs):
             j = nbr[i, k]
-            if j < 0:
+            if j < 0 or field[j] == np.inf or field[i] == np.inf:
                 out[i, k] = -np.inf
-            elif mode == 0:
-                out[i, k] = -math.log(cost[k])
-            elif mode == 1:
-                out[i, k] = -math.log(cost[k] + h[j])
             else:
-                if h[j] == np.inf or h[i] == np.inf:
-                    out[i, k] = -np.inf
-                else:
-                    detour = cost[k] + h[j] - h[i]
-                    if detour < 0.0:
-                        detour = 0.0
-                    out[i, k] = -math.log(detour + epsilon)
+                detour = cost[k] + field[j] - field[i]
+                if detour < 0.0:
+                    detour = 0.0
+                out[i, k] = -math.log(detour + epsilon)
 
 
 def heuristic_log_eta(
     grid: GridMap, goal: int, heuristic: str, epsilon: float = 0.1
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """log η for every (cell, direction) and the cost-to-go used (``field`` only).
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """log η for every (cell, direction), the cost-to-go used (oracle only) and the cells read.
 
-    Entries of impossible moves (and, for ``field``, moves into cells that cannot reach the
-    goal) are ``-inf`` so the ants never take them.
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+    goal : int
+        Linear index of the goal.
+    heuristic : str
+        ``goal``, ``local`` or the oracle ``cost-to-go`` (alias ``field``).
+    epsilon : float
+        ε of the oracle's detour heuristic.
+
+    Returns
+    -------
+    log_eta : numpy.ndarray
+        ``(n_cells, K)``; ``-inf`` for moves that leave the map (``goal``/``local``: the
+        obstacles are not read) or, for the oracle, impossible moves and dead cells.
+    field : numpy.ndarray or None
+        The exact cost-to-go of the oracle (``None`` otherwise).
+    reads : numpy.ndarray of bool
+        Cells whose neighbour row computing η read: none for ``goal``/``local``; every cell
+        the oracle's whole-map Dijkstra expanded.
     """
-    field = None
-    if heuristic == "local":
-        mode, h = 0, np.zeros(1)
-    elif heuristic == "goal":
-        mode, h = 1, octile_field(grid, goal)
-    elif heuristic == "field":
-        field = cost_to_go(grid, goal)
-        mode, h = 2, field
-    else:  # validated by the options; keep the error explicit
-        raise ValueError(f"unknown heuristic {heuristic!r}")
+    name = canonical_heuristic(heuristic)
     out = np.empty(grid.neighbours.shape)
-    _log_eta_kernel(grid.neighbours, grid.step_cost, h, mode, float(epsilon), out)
-    return out, field
+    reads = np.zeros(grid.n_cells, dtype=bool)
+    field = None
+    if name == ORACLE:
+        field = cost_to_go(grid, goal)
+        reads = np.isfinite(field)
+        _detour_log_eta_kernel(grid.neighbours, grid.step_cost, field, float(epsilon), out)
+        return out, field, reads
+    size = grid.size
+    d = int(size[2]) if grid.ndim == 3 else 1
+    dirs = np.ascontiguousarray(grid.dirs, dtype=np.int64)
+    mode = {"local": 0, "goal": 1, "detour": 2}[name]
+    _geometric_log_eta_kernel(
+        int(size[0]), int(size[1]), d, dirs, grid.step_cost, int(goal), mode, float(epsilon), out
+    )
+    return out, field, reads
 
 
 @njit(cache=True)
@@ -100,11 +152,13 @@ def walk_ants(
     lengths,
     visited,
     stamp,
+    seen,
 ):
     """Run *n_ants* walks start→goal; path a is ``paths[a, :lens[a]]`` (lens 0 = failed).
 
     ``dirs[a, s]`` is the direction slot of step s; ``lengths[a]`` the raw length.
     ``visited`` is a stamp array (entries < stamp count as unvisited); returns the next stamp.
+    ``seen[c]`` is set to 1 for every cell c whose neighbour row an ant read (instrumentation).
     """
     np.random.seed(seed)
     n_dirs = nbr.shape[1]
@@ -117,6 +171,7 @@ def walk_ants(
         cur = start
         ok = True
         while cur != goal:
+            seen[cur] = 1
             emax = -np.inf
             best = -1
             for k in range(n_dirs):
@@ -218,15 +273,29 @@ class Colony:
     start, goal : int
         Linear indices.
     heuristic : str
-        ``local``, ``goal`` or ``field``.
+        ``goal``, ``local`` or the oracle ``cost-to-go`` (alias ``field``).
     epsilon : float
-        ε of the ``field`` heuristic.
+        ε of the oracle's detour heuristic.
     max_ants : int
         Largest number of ants per call.
     tau0 : float
         Initial pheromone (ignored when *pheromone* is given).
     pheromone : numpy.ndarray, optional
         Warm-start pheromone (copied).
+    local_search : str
+        ``none``, ``window`` (:mod:`~dmeda_ctrl.planners.localsearch`) or ``shortcut``
+        (line of sight, rasterised back to cells).
+    ls_window, ls_radius, ls_passes : int
+        Window W (path cells), corridor radius r (cells) and passes of the ``window`` search.
+
+    Attributes
+    ----------
+    walks : int
+        Ant walks run so far (the evaluation budget of the ant planners).
+    seen : numpy.ndarray of uint8
+        Cells whose neighbour row an ant has read.
+    heuristic_reads : numpy.ndarray of bool
+        Cells whose neighbour row computing η read (empty unless the oracle is used).
     """
 
     def __init__(
@@ -239,11 +308,15 @@ class Colony:
         max_ants: int,
         tau0: float,
         pheromone: np.ndarray | None = None,
+        local_search: str = "none",
+        ls_window: int = 24,
+        ls_radius: int = 4,
+        ls_passes: int = 2,
     ) -> None:
         self.grid = grid
         self.start = int(start)
         self.goal = int(goal)
-        self.log_eta, self.field = heuristic_log_eta(grid, self.goal, heuristic, epsilon)
+        self.log_eta, self.field, self.heuristic_reads = heuristic_log_eta(grid, self.goal, heuristic, epsilon)
         self.tau = (
             np.array(pheromone, dtype=float, copy=True)
             if pheromone is not None
@@ -255,21 +328,48 @@ class Colony:
         self.lens = np.zeros(max_ants, dtype=np.int64)
         self.lengths = np.zeros(max_ants)
         self.visited = np.zeros(n, dtype=np.int64)
+        self.seen = np.zeros(n, dtype=np.uint8)
         self.stamp = 0
+        self.walks = 0
         self.best_path: np.ndarray | None = None
         self.best_dirs: np.ndarray | None = None
         self.best_length = math.inf
-        self._lookup: np.ndarray | None = None
+        self._lookup = direction_lookup(grid)
+        self.local_search = local_search
+        self.ls = LocalSearch(grid, ls_window, ls_radius, ls_passes) if local_search == "window" else None
 
     @property
     def unreachable(self) -> bool:
-        """Known unreachable before walking (``field`` heuristic: infinite cost-to-go)."""
+        """Known unreachable before walking (oracle heuristic: infinite cost-to-go)."""
         return self.field is not None and not math.isfinite(self.field[self.start])
 
-    def walk(self, n_ants: int, alpha: float, beta: float, q0: float, rng: np.random.Generator) -> int:
-        """Run *n_ants* ants; returns the index of the iteration-best ant (-1 if all failed).
+    def read_cells(self) -> dict[str, np.ndarray]:
+        """Which cells' neighbour rows each part of the colony has read (instrumentation).
 
-        Updates the colony's global best.
+        Returns
+        -------
+        dict
+            ``{"walk", "heuristic", "local_search"}`` -> boolean array over the cells.
+        """
+        ls = self.ls.reads.astype(bool) if self.ls is not None else np.zeros(self.grid.n_cells, dtype=bool)
+        return {"walk": self.seen.astype(bool), "heuristic": self.heuristic_reads.copy(), "local_search": ls}
+
+    def walk(self, n_ants: int, alpha: float, beta: float, q0: float, rng: np.random.Generator) -> int:
+        """Run *n_ants* ants and update the colony's global best.
+
+        Parameters
+        ----------
+        n_ants : int
+            Number of walks (<= max_ants).
+        alpha, beta, q0 : float
+            Transition-rule parameters.
+        rng : numpy.random.Generator
+            Source of the kernel's seed.
+
+        Returns
+        -------
+        int
+            Index of the iteration-best ant (-1 if all failed).
         """
         seed = int(rng.integers(0, 2**31 - 1))
         self.stamp = walk_ants(
@@ -290,36 +390,62 @@ class Colony:
             self.lengths,
             self.visited,
             self.stamp,
+            self.seen,
         )
+        self.walks += int(n_ants)
         lengths = self.lengths[:n_ants]
         if not np.isfinite(lengths).any():
             return -1
         best = int(np.argmin(lengths))
-        if lengths[best] < self.best_length - 1e-12:
-            self.best_length = float(lengths[best])
-            m = int(self.lens[best])
-            self.best_path = self.paths[best, :m].astype(np.int64)
-            self.best_dirs = self.dirs[best, :m].copy()
+        self._offer(best)
         return best
 
+    def _offer(self, a: int) -> None:
+        if self.lengths[a] < self.best_length - 1e-12:
+            self.best_length = float(self.lengths[a])
+            m = int(self.lens[a])
+            self.best_path = self.paths[a, :m].astype(np.int64)
+            self.best_dirs = self.dirs[a, :m].copy()
+
     def ant(self, a: int) -> tuple[np.ndarray, np.ndarray, float]:
-        """Path, direction slots and length of ant *a* of the last walk."""
+        """Path, direction slots and length of ant *a* of the last walk.
+
+        Parameters
+        ----------
+        a : int
+            Ant index.
+
+        Returns
+        -------
+        tuple
+            ``(path, dirs, length)``.
+        """
         m = int(self.lens[a])
         return self.paths[a, :m], self.dirs[a, :m], float(self.lengths[a])
 
     def improve(self, a: int) -> float:
-        """Local search on ant *a*: line-of-sight shortcut, rasterised back to cells, loops removed.
+        """Local search on ant *a* (the colony's ``local_search``); updates its buffers and the best.
 
-        The ant's buffers (path, directions, length) are replaced when the result is
-        shorter, and the global best is updated.  Returns the ant's (new) length.
+        Parameters
+        ----------
+        a : int
+            Ant index of the last walk.
+
+        Returns
+        -------
+        float
+            The ant's (new) length.
         """
-        from .postprocess import path_length_indices, rasterize, remove_loops, shortcut
-
         path, _, length = self.ant(a)
-        cells = rasterize(self.grid, shortcut(self.grid, path))
+        if self.local_search == "window" and self.ls is not None:
+            cells: np.ndarray | None = self.ls.improve(path)
+        elif self.local_search == "shortcut":
+            cells = rasterize(self.grid, shortcut(self.grid, path))
+            cells = None if cells is None else remove_loops(cells)
+        else:
+            return length
         if cells is None:
             return length
-        cells = remove_loops(cells)
         new_length = path_length_indices(self.grid, cells)
         if new_length >= length - 1e-12:
             return length
@@ -328,17 +454,10 @@ class Colony:
         self.dirs[a, : m - 1] = self._directions(cells)
         self.lens[a] = m
         self.lengths[a] = new_length
-        if new_length < self.best_length - 1e-12:
-            self.best_length = float(new_length)
-            self.best_path = cells.astype(np.int64)
-            self.best_dirs = self.dirs[a, :m].copy()
+        self._offer(a)
         return float(new_length)
 
     def _directions(self, cells: np.ndarray) -> np.ndarray:
-        if self._lookup is None:
-            from .postprocess import direction_lookup
-
-            self._lookup = direction_lookup(self.grid)
         coords = np.stack(np.unravel_index(cells, self.grid.shape)[::-1], axis=1)
         steps = np.diff(coords, axis=0) + 1
         codes = (steps * (3 ** np.arange(self.grid.ndim))).sum(axis=1)
@@ -347,7 +466,22 @@ class Colony:
     def mmas_update(
         self, path: np.ndarray, dirs: np.ndarray, length: float, rho: float, q: float, ratio: float
     ) -> tuple[float, float]:
-        """MMAS update with deposit q/length; bounds from the global best. Returns (τ_min, τ_max)."""
+        """MMAS update: τ ← (1−ρ)τ + Q/L on the path's edges, clamped to [τ_max/a, τ_max].
+
+        Parameters
+        ----------
+        path, dirs : numpy.ndarray
+            Cells and direction slots of the depositing ant.
+        length : float
+            Its length L.
+        rho, q, ratio : float
+            Evaporation ρ, deposit constant Q and a = τ_max/τ_min.
+
+        Returns
+        -------
+        tuple of float
+            ``(τ_min, τ_max)`` with τ_max = Q/(ρ L_best) of the global best.
+        """
         tau_max = q / (rho * self.best_length)
         tau_min = tau_max / ratio
         evaporate_deposit(self.tau, float(rho), path, dirs, int(path.shape[0]), q / length, tau_min, tau_max)

@@ -38,11 +38,29 @@ __all__ = [
     "planner",
     "planner_class",
     "HEURISTICS",
+    "ORACLE",
+    "ORACLE_LABEL",
+    "LOCAL_SEARCHES",
+    "canonical_heuristic",
+    "heuristic_label",
     "make_rng",
 ]
 
-#: η choices of the ant planners (DESIGN.md §6, §10).
-HEURISTICS = ("local", "goal", "field")
+#: η choices of the ant planners.  From the goal's position alone (h = octile distance to
+#: the goal, obstacles ignored): ``detour`` η = 1/(max(d_ij + h_j − h_i, 0) + ε), the
+#: octile detour of the step (the default), and ``goal`` η = 1/(d_ij + h_j); ``local`` is
+#: the paper's η = 1/d_ij; ``cost-to-go`` is the oracle (below).
+HEURISTICS = ("detour", "goal", "local", "cost-to-go")
+#: The oracle heuristic: exact cost-to-go from one backward whole-map Dijkstra.  It answers
+#: the planning question before the colony starts, so it is never a default and every
+#: table that shows it carries :data:`ORACLE_LABEL`.
+ORACLE = "cost-to-go"
+#: Old names accepted for a heuristic.
+HEURISTIC_ALIASES = {"field": ORACLE}
+#: How tables label a planner run with :data:`ORACLE`.
+ORACLE_LABEL = "guided by an exact whole-map search"
+#: Local searches of the ant planners (applied before the pheromone deposit).
+LOCAL_SEARCHES = ("none", "window", "shortcut")
 
 #: Algorithm name -> planner class (lazy "module:Class" entries keep importing the base cheap).
 PLANNERS: Registry[type[Planner]] = Registry("planner")
@@ -308,13 +326,101 @@ def planner(
     return planner_class(name)(options, termination, **overrides)
 
 
-def check_heuristic(value: str) -> str:
-    """Validate an ant heuristic name."""
+def canonical_heuristic(value: str) -> str:
+    """The canonical name of an ant heuristic (aliases resolved).
+
+    Parameters
+    ----------
+    value : str
+        A name of :data:`HEURISTICS` or an alias (``field`` -> ``cost-to-go``).
+
+    Returns
+    -------
+    str
+        The canonical name.
+
+    Raises
+    ------
+    ConfigError
+        Unknown name (with "did you mean").
+    """
+    value = HEURISTIC_ALIASES.get(value, value)
     if value not in HEURISTICS:
         check_unknown([value], HEURISTICS, "heuristics")
     return value
 
 
+def check_heuristic(value: str) -> str:
+    """Validate an ant heuristic name; returns the canonical name (see :func:`canonical_heuristic`).
+
+    Parameters
+    ----------
+    value : str
+        Heuristic name.
+
+    Returns
+    -------
+    str
+        The canonical name.
+    """
+    return canonical_heuristic(value)
+
+
+def check_local_search(value: str | bool) -> str:
+    """Validate a local-search name (``True``/``False`` mean ``window``/``none``).
+
+    Parameters
+    ----------
+    value : str or bool
+        One of :data:`LOCAL_SEARCHES`.
+
+    Returns
+    -------
+    str
+        The name.
+    """
+    if isinstance(value, bool):
+        return "window" if value else "none"
+    if value not in LOCAL_SEARCHES:
+        check_unknown([value], LOCAL_SEARCHES, "local searches")
+    return str(value)
+
+
+def heuristic_label(heuristic: str, local_search: str = "none") -> str:
+    """Table label of a heuristic (+ local search); the oracle carries :data:`ORACLE_LABEL`.
+
+    Parameters
+    ----------
+    heuristic : str
+        Heuristic name (aliases allowed; ``none`` for planners without one).
+    local_search : str
+        Local-search name.
+
+    Returns
+    -------
+    str
+        E.g. ``"goal + window LS"`` or ``"cost-to-go (guided by an exact whole-map search)"``.
+    """
+    name = HEURISTIC_ALIASES.get(heuristic, heuristic)
+    text = f"{name} ({ORACLE_LABEL})" if name == ORACLE else name
+    if local_search not in ("none", "", None):
+        text += f" + {local_search} LS"
+    return text
+
+
 def cells_of(grid: GridMap, path: Sequence[int]) -> list[tuple[int, ...]]:
-    """Coordinates of a linear-index path."""
+    """Coordinates of a linear-index path.
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+    path : sequence of int
+        Linear indices.
+
+    Returns
+    -------
+    list of tuple
+        Cells.
+    """
     return grid.cells(path)

@@ -15,6 +15,12 @@ adapt linearly with the generation g of G = ``termination.max_iterations`` (Fig.
 paper: explore first, exploit late): F_g = F_max − (F_max − F_min) g/G,
 CR_g = CR_min + (CR_max − CR_min) g/G.  All random numbers come from the run's Generator,
 so a seed fixes the result.
+
+Information and budget: the default heuristic is ``goal`` (the goal's position only) with
+the bounded-window local search of :mod:`~dmeda_ctrl.planners.localsearch` on the best
+ant of every MMAS iteration; ``termination.max_evaluations`` counts ant walks (initial
+population included) and is met exactly.  When no ``max_iterations`` is given, G for the
+factor schedule is the number of generations the walk budget allows.
 """
 
 from __future__ import annotations
@@ -22,14 +28,16 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.options import require_bool, require_in_range, require_int, require_positive
 
+from .antwalk import Colony
 from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic
-from .mmas import mmas_episode, new_colony
+from .mmas import check_window, colony_info, mmas_episode, new_colony
 
 __all__ = ["DEMMACOOptions", "DEMMACOPlanner", "PARAMETER_NAMES"]
 
@@ -53,8 +61,9 @@ class DEMMACOOptions:
         Mutation factor at the first and last generation.
     cr_min, cr_max : float
         Crossover probability at the first and last generation.
-    q, tau_ratio, deposit, heuristic, epsilon, local_search
-        As in :class:`~dmeda_ctrl.planners.mmas.MMASOptions`.
+    q, tau_ratio, deposit, heuristic, epsilon, local_search, ls_window, ls_radius, ls_passes, ls_ants
+        As in :class:`~dmeda_ctrl.planners.mmas.MMASOptions` (default heuristic ``goal``,
+        local search ``window``).
     """
 
     population: int = 6
@@ -68,13 +77,16 @@ class DEMMACOOptions:
     q: float = 1.0
     tau_ratio: float = 50.0
     deposit: str = "iteration"
-    heuristic: str = "field"
+    heuristic: str = "detour"
     epsilon: float = 0.1
-    local_search: bool = False
+    local_search: str = "window"
+    ls_window: int = 24
+    ls_radius: int = 4
+    ls_passes: int = 2
+    ls_ants: int = 1
 
     def __post_init__(self) -> None:
         require_int("population", self.population, 4)
-        require_bool("local_search", self.local_search)
         require_int("n_ants", self.n_ants, 1)
         require_int("episode_iterations", self.episode_iterations, 1)
         try:
@@ -101,7 +113,8 @@ class DEMMACOOptions:
         require_positive("epsilon", self.epsilon)
         if self.deposit not in ("iteration", "global"):
             raise ConfigError(f"deposit must be 'iteration' or 'global', got {self.deposit!r}")
-        check_heuristic(self.heuristic)
+        object.__setattr__(self, "heuristic", check_heuristic(self.heuristic))
+        check_window(self)
 
 
 class DEMMACOPlanner(Planner):
@@ -109,70 +122,89 @@ class DEMMACOPlanner(Planner):
 
     name = "de-mmaco"
     Options = DEMMACOOptions
-    default_termination = Termination(max_iterations=20, stagnation=4)
+    default_termination = Termination(max_evaluations=400, stagnation=6)
+
+    def _evaluate(self, colony: Colony, theta: np.ndarray, rng: np.random.Generator) -> float:
+        o = self.options
+        alpha, beta, rho, q0 = (float(v) for v in theta)
+        return mmas_episode(
+            colony,
+            o.episode_iterations,
+            o.n_ants,
+            (alpha, beta, rho, q0),
+            o,
+            rng,
+            self.termination.max_evaluations,
+        )
+
+    def _generation(
+        self, colony: Colony, pop: np.ndarray, fit: np.ndarray, frac: float, rng: np.random.Generator
+    ) -> bool:
+        """One DE/rand/1/bin generation with greedy selection; False when the goal is unreachable."""
+        o = self.options
+        lo = np.array([b[0] for b in o.bounds])
+        hi = np.array([b[1] for b in o.bounds])
+        f = o.f_max - (o.f_max - o.f_min) * frac
+        cr = o.cr_min + (o.cr_max - o.cr_min) * frac
+        budget = self.termination.max_evaluations
+        for i in range(o.population):
+            if budget is not None and colony.walks >= budget:
+                break
+            others = [j for j in range(o.population) if j != i]
+            r1, r2, r3 = rng.choice(others, size=3, replace=False)
+            mutant = np.clip(pop[r1] + f * (pop[r2] - pop[r3]), lo, hi)
+            cross = rng.random(len(lo)) < cr
+            cross[rng.integers(len(lo))] = True
+            trial = np.where(cross, mutant, pop[i])
+            value = self._evaluate(colony, trial, rng)
+            if math.isnan(value):
+                return False
+            if value <= fit[i]:
+                pop[i], fit[i] = trial, value
+        return True
+
+    def _generations(self) -> int:
+        """G of the factor schedule: max_iterations, else what the walk budget allows."""
+        o, term = self.options, self.termination
+        if term.max_iterations is not None:
+            return int(term.max_iterations)
+        per_vector = o.n_ants * o.episode_iterations
+        if term.max_evaluations is not None:
+            return max(1, term.max_evaluations // (per_vector * o.population) - 1)
+        return 20
 
     def _solve(
         self, problem: PlanningProblem, rng: np.random.Generator, pheromone: np.ndarray | None
     ) -> RawPlan:
         o = self.options
+        term = self.termination
         t0 = time.perf_counter()
         lo = np.array([b[0] for b in o.bounds])
         hi = np.array([b[1] for b in o.bounds])
-        mid_rho = 0.5 * (lo[2] + hi[2])
-        colony = new_colony(problem, o.heuristic, o.epsilon, o.n_ants, o.q, mid_rho, pheromone)
+        colony = new_colony(problem, o, o.n_ants, 0.5 * (lo[2] + hi[2]), pheromone)
         empty = np.zeros(0, dtype=np.int64)
         if colony.unreachable:
             return RawPlan(empty, pheromone=colony.tau)
-
-        def evaluate(theta: np.ndarray) -> float:
-            alpha, beta, rho, q0 = (float(v) for v in theta)
-            return mmas_episode(
-                colony,
-                o.episode_iterations,
-                o.n_ants,
-                alpha,
-                beta,
-                rho,
-                q0,
-                o.q,
-                o.tau_ratio,
-                o.deposit,
-                rng,
-                o.local_search,
-            )
-
         pop = lo + rng.random((o.population, len(lo))) * (hi - lo)
-        fit = np.empty(o.population)
+        fit = np.full(o.population, math.inf)
         for i in range(o.population):
-            fit[i] = evaluate(pop[i])
+            fit[i] = self._evaluate(colony, pop[i], rng)
             if math.isnan(fit[i]):
                 return RawPlan(empty, iterations=0, pheromone=colony.tau)
-        history: list[float] = []
-        generations = self.termination.max_iterations
+        history: list[float] = [colony.best_length]
+        walks: list[int] = [colony.walks]
+        generations = self._generations()
         since, gen = 0, 0
-        while True:
+        while not term.done(gen, since, time.perf_counter() - t0, colony.walks, colony.best_length):
             gen += 1
-            frac = (gen - 1) / max(generations - 1, 1)
-            f = o.f_max - (o.f_max - o.f_min) * frac
-            cr = o.cr_min + (o.cr_max - o.cr_min) * frac
             before = colony.best_length
-            for i in range(o.population):
-                others = [j for j in range(o.population) if j != i]
-                r1, r2, r3 = rng.choice(others, size=3, replace=False)
-                mutant = np.clip(pop[r1] + f * (pop[r2] - pop[r3]), lo, hi)
-                cross = rng.random(len(lo)) < cr
-                cross[rng.integers(len(lo))] = True
-                trial = np.where(cross, mutant, pop[i])
-                value = evaluate(trial)
-                if value <= fit[i]:
-                    pop[i], fit[i] = trial, value
+            if not self._generation(colony, pop, fit, (gen - 1) / max(generations - 1, 1), rng):
+                return RawPlan(empty, iterations=gen, history=history, pheromone=colony.tau)
             history.append(colony.best_length)
+            walks.append(colony.walks)
             since = 0 if colony.best_length < before - 1e-12 else since + 1
-            if self.termination.done(gen, since, time.perf_counter() - t0):
-                break
         best = int(np.argmin(fit))
-        info = {
-            "best_parameters": dict(zip(PARAMETER_NAMES, (float(v) for v in pop[best]))),
-            "episodes": o.population * (gen + 1),
-        }
+        info: dict[str, Any] = colony_info(colony, walks)
+        info["best_parameters"] = dict(zip(PARAMETER_NAMES, (float(v) for v in pop[best])))
+        info["generations"] = gen
         return RawPlan(colony.best_path, iterations=gen, history=history, pheromone=colony.tau, info=info)

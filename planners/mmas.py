@@ -6,6 +6,12 @@ Per iteration: ``n_ants`` walks (:mod:`~dmeda_ctrl.planners.antwalk`), then
 * one deposit Q/L by the iteration-best (default) or the global-best ant,
 * clamping to [τ_min, τ_max] with τ_max = Q/(ρ L_best), τ_min = τ_max / a.
 
+With ``local_search="window"`` (the default) the ``ls_ants`` best ants of each iteration
+are improved by the bounded-window local search of :mod:`~dmeda_ctrl.planners.localsearch`
+before the deposit (MMAS with local search, Stützle & Hoos).  The run stops by its
+:class:`~dmeda_ctrl.termination.Termination`; ``max_evaluations`` counts ant walks and is
+met exactly (the last iteration sends only the walks that remain).
+
 The pheromone starts at τ_max computed from the octile lower bound of the length (an
 over-estimate of the final τ_max, as MMAS prescribes) and is re-initialised to τ_max after
 ``reinit_after`` iterations without improvement.  A given pheromone array warm-starts
@@ -17,6 +23,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -30,10 +37,10 @@ from dmeda_ctrl.options import (
 )
 
 from .antwalk import Colony
-from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic
+from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic, check_local_search
 from .grid import octile_distance
 
-__all__ = ["MMASOptions", "MMASPlanner", "mmas_episode", "new_colony"]
+__all__ = ["MMASOptions", "MMASPlanner", "mmas_iteration", "mmas_episode", "new_colony", "check_window"]
 
 
 @dataclass(frozen=True)
@@ -59,12 +66,17 @@ class MMASOptions:
     reinit_after : int
         Iterations without improvement before τ is reset to τ_max.
     heuristic : str
-        ``local`` (paper), ``goal`` or ``field`` (default; DESIGN.md §10).
+        ``goal`` (default, octile distance to the goal), ``local`` (paper) or the oracle
+        ``cost-to-go`` (alias ``field``; guided by an exact whole-map search).
     epsilon : float
-        ε of the ``field`` heuristic.
-    local_search : bool
-        Improve the iteration-best ant by line-of-sight shortcutting (rasterised back to a
-        legal cell path) before it deposits (off by default: the pure colony).
+        ε of the oracle heuristic.
+    local_search : str
+        ``window`` (default), ``shortcut`` or ``none`` (``True``/``False`` = window/none).
+    ls_window, ls_radius, ls_passes : int
+        Window W (path cells, >= 2), corridor radius r (0..8 cells) and passes of the
+        window search.
+    ls_ants : int
+        Best ants of each iteration that the local search improves.
     """
 
     n_ants: int = 10
@@ -76,14 +88,17 @@ class MMASOptions:
     tau_ratio: float = 50.0
     deposit: str = "iteration"
     reinit_after: int = 10
-    heuristic: str = "field"
+    heuristic: str = "detour"
     epsilon: float = 0.1
-    local_search: bool = False
+    local_search: str = "window"
+    ls_window: int = 24
+    ls_radius: int = 4
+    ls_passes: int = 2
+    ls_ants: int = 1
 
     def __post_init__(self) -> None:
         require_int("n_ants", self.n_ants, 1)
         require_int("reinit_after", self.reinit_after, 1)
-        require_bool("local_search", self.local_search)
         require_positive("alpha", self.alpha)
         require_nonnegative("beta", self.beta)
         require_in_range("rho", self.rho, 0.0, 1.0, low_open=True, high_open=True)
@@ -93,62 +108,164 @@ class MMASOptions:
         require_positive("epsilon", self.epsilon)
         if self.deposit not in ("iteration", "global"):
             raise ConfigError(f"deposit must be 'iteration' or 'global', got {self.deposit!r}")
-        check_heuristic(self.heuristic)
+        object.__setattr__(self, "heuristic", check_heuristic(self.heuristic))
+        check_window(self)
+
+
+def check_window(options: object) -> None:
+    """Validate (and normalise) the local-search fields (``local_search``, ``ls_*``) of *options*.
+
+    Parameters
+    ----------
+    options : frozen dataclass
+        Options with those four fields.
+
+    Returns
+    -------
+    None
+    """
+    from .localsearch import MAX_RADIUS
+
+    object.__setattr__(options, "local_search", check_local_search(getattr(options, "local_search")))
+    require_int("ls_window", getattr(options, "ls_window"), 2)
+    require_int("ls_radius", getattr(options, "ls_radius"), 0)
+    if getattr(options, "ls_radius") > MAX_RADIUS:
+        raise ConfigError(
+            f"ls_radius must be <= {MAX_RADIUS} (a bounded window around the path), "
+            f"got {getattr(options, 'ls_radius')}"
+        )
+    require_int("ls_ants", getattr(options, "ls_ants"), 1)
+    require_int("ls_passes", getattr(options, "ls_passes"), 1)
 
 
 def new_colony(
     problem: PlanningProblem,
-    heuristic: str,
-    epsilon: float,
+    options: object,
     max_ants: int,
-    q: float,
     rho: float,
     pheromone: np.ndarray | None,
 ) -> Colony:
-    """A colony whose pheromone starts at τ_max of the octile lower bound (or *pheromone*)."""
+    """A colony whose pheromone starts at τ_max of the octile lower bound (or *pheromone*).
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+        The query.
+    options : MMASOptions or DEMMACOOptions
+        Heuristic, ε, Q and local-search settings are read from it.
+    max_ants : int
+        Largest batch of walks.
+    rho : float
+        ρ used for the initial τ_max = Q/(ρ L_lb).
+    pheromone : numpy.ndarray, optional
+        Warm start.
+
+    Returns
+    -------
+    Colony
+    """
+    o: Any = options
     bound = max(octile_distance(problem.start, problem.goal), 1.0)
     return Colony(
         problem.grid,
         problem.start_index,
         problem.goal_index,
-        heuristic,
-        epsilon,
+        o.heuristic,
+        o.epsilon,
         max_ants,
-        q / (rho * bound),
+        o.q / (rho * bound),
         pheromone,
+        o.local_search,
+        o.ls_window,
+        o.ls_radius,
+        o.ls_passes,
     )
+
+
+def mmas_iteration(
+    colony: Colony,
+    n_ants: int,
+    params: tuple[float, float, float, float],
+    o: Any,
+    rng: np.random.Generator,
+) -> float:
+    """One MMAS iteration: walks, local search of the best ``o.ls_ants``, deposit, clamping.
+
+    Parameters
+    ----------
+    colony : Colony
+        The colony (pheromone updated in place).
+    n_ants : int
+        Walks of this iteration.
+    params : tuple
+        ``(alpha, beta, rho, q0)``.
+    o : MMASOptions or DEMMACOOptions
+        Q, a, deposit rule and ``ls_ants``.
+    rng : numpy.random.Generator
+        Randomness.
+
+    Returns
+    -------
+    float
+        Best length of the iteration (``nan`` if an ant failed: the goal is unreachable).
+    """
+    alpha, beta, rho, q0 = params
+    a = colony.walk(n_ants, alpha, beta, q0, rng)
+    lengths = colony.lengths[:n_ants]
+    if a < 0 or not np.isfinite(lengths).all():
+        return math.nan
+    if colony.local_search != "none":
+        order = np.argsort(lengths, kind="stable")[: o.ls_ants]
+        for k in order:
+            colony.improve(int(k))
+        a = int(np.argmin(colony.lengths[:n_ants]))
+    path, dirs, length = colony.ant(a)
+    if o.deposit == "global":
+        path, dirs, length = colony.best_path, colony.best_dirs, colony.best_length
+    colony.mmas_update(path, dirs, length, rho, o.q, o.tau_ratio)
+    return float(colony.lengths[a])
 
 
 def mmas_episode(
     colony: Colony,
     n_iterations: int,
     n_ants: int,
-    alpha: float,
-    beta: float,
-    rho: float,
-    q0: float,
-    q: float,
-    tau_ratio: float,
-    deposit: str,
+    params: tuple[float, float, float, float],
+    o: Any,
     rng: np.random.Generator,
-    local_search: bool = False,
+    budget: int | None = None,
 ) -> float:
-    """Run *n_iterations* MMAS iterations on *colony*; returns the best length found in them.
+    """Run up to *n_iterations* MMAS iterations; returns the best length found in them.
 
-    Returns ``nan`` when an ant failed (the walk is exhaustive, so the goal is unreachable).
+    Parameters
+    ----------
+    colony : Colony
+        The colony.
+    n_iterations, n_ants : int
+        Iterations and walks per iteration.
+    params : tuple
+        ``(alpha, beta, rho, q0)``.
+    o : options
+        See :func:`mmas_iteration`.
+    rng : numpy.random.Generator
+        Randomness.
+    budget : int, optional
+        Total walks the colony may reach (``colony.walks`` never exceeds it).
+
+    Returns
+    -------
+    float
+        Best length (``inf`` if no walk was left, ``nan`` if the goal is unreachable).
     """
     best = math.inf
     for _ in range(n_iterations):
-        a = colony.walk(n_ants, alpha, beta, q0, rng)
-        if a < 0 or not np.isfinite(colony.lengths[:n_ants]).all():
+        n = n_ants if budget is None else min(n_ants, budget - colony.walks)
+        if n <= 0:
+            break
+        got = mmas_iteration(colony, n, params, o, rng)
+        if math.isnan(got):
             return math.nan
-        if local_search:
-            colony.improve(a)
-        path, dirs, length = colony.ant(a)
-        best = min(best, length)
-        if deposit == "global":
-            path, dirs, length = colony.best_path, colony.best_dirs, colony.best_length
-        colony.mmas_update(path, dirs, length, rho, q, tau_ratio)
+        best = min(best, got)
     return best
 
 
@@ -157,46 +274,60 @@ class MMASPlanner(Planner):
 
     name = "mmas"
     Options = MMASOptions
-    default_termination = Termination(max_iterations=60, stagnation=12)
+    default_termination = Termination(max_evaluations=400, stagnation=12)
 
     def _solve(
         self, problem: PlanningProblem, rng: np.random.Generator, pheromone: np.ndarray | None
     ) -> RawPlan:
         o = self.options
+        term = self.termination
         t0 = time.perf_counter()
-        colony = new_colony(problem, o.heuristic, o.epsilon, o.n_ants, o.q, o.rho, pheromone)
+        colony = new_colony(problem, o, o.n_ants, o.rho, pheromone)
         if colony.unreachable:
             return RawPlan(np.zeros(0, dtype=np.int64), pheromone=colony.tau)
         history: list[float] = []
+        walks: list[int] = []
         since, since_reinit, it = 0, 0, 0
+        params = (o.alpha, o.beta, o.rho, o.q0)
         while True:
             it += 1
             before = colony.best_length
-            got = mmas_episode(
-                colony,
-                1,
-                o.n_ants,
-                o.alpha,
-                o.beta,
-                o.rho,
-                o.q0,
-                o.q,
-                o.tau_ratio,
-                o.deposit,
-                rng,
-                o.local_search,
-            )
+            got = mmas_episode(colony, 1, o.n_ants, params, o, rng, term.max_evaluations)
             if math.isnan(got):
-                return RawPlan(
-                    np.zeros(0, dtype=np.int64), iterations=it, history=history, pheromone=colony.tau
-                )
+                return RawPlan(np.zeros(0, dtype=np.int64), iterations=it, history=history, pheromone=colony.tau)
             history.append(colony.best_length)
+            walks.append(colony.walks)
             improved = colony.best_length < before - 1e-12
             since = 0 if improved else since + 1
             since_reinit = 0 if improved else since_reinit + 1
             if since_reinit >= o.reinit_after:
                 colony.tau.fill(o.q / (o.rho * colony.best_length))
                 since_reinit = 0
-            if self.termination.done(it, since, time.perf_counter() - t0):
+            if term.done(it, since, time.perf_counter() - t0, colony.walks, colony.best_length):
                 break
-        return RawPlan(colony.best_path, iterations=it, history=history, pheromone=colony.tau)
+        info = colony_info(colony, walks)
+        return RawPlan(colony.best_path, iterations=it, history=history, pheromone=colony.tau, info=info)
+
+
+def colony_info(colony: Colony, history_walks: list[int]) -> dict[str, Any]:
+    """Walk count and read-cell counts of a finished colony (for :attr:`PlanResult.info`).
+
+    Parameters
+    ----------
+    colony : Colony
+        The colony.
+    history_walks : list of int
+        Walks spent at each entry of the run's history.
+
+    Returns
+    -------
+    dict
+        ``walks``, ``history_walks``, ``local_search_calls`` and ``cells_read`` per part.
+    """
+    reads = colony.read_cells()
+    return {
+        "walks": int(colony.walks),
+        "history_walks": [int(w) for w in history_walks],
+        "local_search_calls": int(colony.ls.calls) if colony.ls is not None else 0,
+        "cells_read": {k: int(v.sum()) for k, v in reads.items()},
+    }

@@ -1,0 +1,319 @@
+"""Bounded-window local search for ant paths: exact re-planning of short path segments.
+
+The window
+----------
+A path ``p_0 … p_m`` is cut into overlapping segments ``p_i … p_j`` with ``j − i ≤ W``
+(``window``, path cells) and stride ``⌈W/2⌉``.  Each segment is re-planned by an exact A*
+(octile heuristic towards ``p_j``) that may only use the cells within Chebyshev distance
+``r`` (``radius`` ≤ :data:`MAX_RADIUS` = 8) of the segment's own cells ``p_i … p_j``.  When
+the re-planned segment is shorter it replaces the old one (loops are removed at once, so
+the path stays simple).  Passes over the path repeat until one changes nothing or
+``max_passes`` are done.
+
+So the local search reads the map only inside the union of the windows: every cell whose
+neighbour row it reads is within distance ``r`` of a cell of the path it was given.
+:func:`improve_path` records those cells in a caller's ``reads`` array, which the tests use
+to prove that the default planner uses no whole-map information.
+
+The result is never longer than the input (a segment is replaced only by a strictly
+shorter one) and is a legal cell path (every move is a move of the grid's neighbour table).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from ._numba import njit
+
+from .astar import _heur
+from .grid import GridMap
+
+__all__ = ["MAX_RADIUS", "LocalSearch", "improve_path"]
+
+#: Largest corridor radius (cells) the bounded-window local search may use.
+MAX_RADIUS = 8
+
+
+@njit(cache=True, inline="always")
+def _step_cost(a, b, w, h, ndim):
+    """Euclidean length of the unit move a -> b (cells are neighbours)."""
+    n = 0
+    if a % w != b % w:
+        n += 1
+    if ndim == 2:
+        if a // w != b // w:
+            n += 1
+    else:
+        if (a // w) % h != (b // w) % h:
+            n += 1
+        if a // (w * h) != b // (w * h):
+            n += 1
+    return math.sqrt(n)
+
+
+@njit(cache=True)
+def _mark_corridor(path, i, j, w, h, d, ndim, radius, allowed, ast):
+    """Stamp every in-map cell within Chebyshev distance *radius* of path[i..j]."""
+    zr = radius if ndim == 3 else 0
+    for s in range(i, j + 1):
+        c = path[s]
+        x = c % w
+        y = (c // w) % h
+        z = c // (w * h) if ndim == 3 else 0
+        for dz in range(-zr, zr + 1):
+            zz = z + dz
+            if zz < 0 or zz >= d:
+                continue
+            for dy in range(-radius, radius + 1):
+                yy = y + dy
+                if yy < 0 or yy >= h:
+                    continue
+                base = (zz * h + yy) * w
+                for dx in range(-radius, radius + 1):
+                    xx = x + dx
+                    if 0 <= xx < w:
+                        allowed[base + xx] = ast
+
+
+@njit(cache=True)
+def _heap_push(keys, nodes, size, key, node):
+    k = size
+    keys[k] = key
+    nodes[k] = node
+    while k > 0:
+        p = (k - 1) // 2
+        if keys[p] <= keys[k]:
+            break
+        keys[p], keys[k] = keys[k], keys[p]
+        nodes[p], nodes[k] = nodes[k], nodes[p]
+        k = p
+    return size + 1
+
+
+@njit(cache=True)
+def _heap_pop(keys, nodes, size):
+    node = nodes[0]
+    size -= 1
+    keys[0] = keys[size]
+    nodes[0] = nodes[size]
+    k = 0
+    while True:
+        c = 2 * k + 1
+        if c >= size:
+            break
+        if c + 1 < size and keys[c + 1] < keys[c]:
+            c += 1
+        if keys[k] <= keys[c]:
+            break
+        keys[k], keys[c] = keys[c], keys[k]
+        nodes[k], nodes[c] = nodes[c], nodes[k]
+        k = c
+    return node, size
+
+
+@njit(cache=True)
+def _corridor_astar(nbr, cost, w, h, ndim, src, dst, allowed, ast, g, gst, parent, closed, sst, keys, nodes, reads):
+    """A* src -> dst on the cells stamped *ast* in *allowed*; returns g(dst) (inf if cut off)."""
+    gst[src] = sst
+    g[src] = 0.0
+    parent[src] = -1
+    size = _heap_push(keys, nodes, 0, _heur(src, dst, w, h, ndim), src)
+    cap = keys.shape[0]
+    n_dirs = nbr.shape[1]
+    while size > 0:
+        node, size = _heap_pop(keys, nodes, size)
+        if closed[node] == sst:
+            continue
+        closed[node] = sst
+        if node == dst:
+            return g[dst]
+        reads[node] = 1
+        gn = g[node]
+        for k in range(n_dirs):
+            nb = nbr[node, k]
+            if nb < 0 or allowed[nb] != ast or closed[nb] == sst:
+                continue
+            cand = gn + cost[k]
+            if gst[nb] != sst or cand < g[nb] - 1e-12:
+                gst[nb] = sst
+                g[nb] = cand
+                parent[nb] = node
+                if size < cap:
+                    size = _heap_push(keys, nodes, size, cand + _heur(nb, dst, w, h, ndim), nb)
+    return np.inf
+
+
+@njit(cache=True)
+def _splice(pbuf, m, i, j, dst, parent, qbuf, where, wst, lst):
+    """pbuf[:i] + (re-planned segment ending in dst) + pbuf[j+1:m], loops removed; returns new m."""
+    # segment, reversed, from the parent chain
+    seg_len = 0
+    c = dst
+    while c >= 0:
+        qbuf[seg_len] = c
+        seg_len += 1
+        c = parent[c]
+    total = 0
+    out = np.empty(i + seg_len + (m - j - 1), np.int64)
+    for s in range(i):
+        out[total] = pbuf[s]
+        total += 1
+    for s in range(seg_len - 1, -1, -1):
+        out[total] = qbuf[s]
+        total += 1
+    for s in range(j + 1, m):
+        out[total] = pbuf[s]
+        total += 1
+    k = 0
+    for s in range(total):
+        c = out[s]
+        if wst[c] == lst and where[c] < k and pbuf[where[c]] == c:
+            k = where[c] + 1  # a loop: cut back to the first visit of c
+            continue
+        pbuf[k] = c
+        where[c] = k
+        wst[c] = lst
+        k += 1
+    return k
+
+
+@njit(cache=True)
+def _improve(nbr, cost, w, h, d, ndim, pbuf, m, window, radius, max_passes, bufs_i, bufs_f, keys, nodes, qbuf, state, reads):
+    """Window passes over pbuf[:m] (in place); returns the new length in cells."""
+    allowed, gst, parent, closed, where, wst = bufs_i[0], bufs_i[1], bufs_i[2], bufs_i[3], bufs_i[4], bufs_i[5]
+    g = bufs_f
+    stride = max(1, (window + 1) // 2)
+    for _ in range(max_passes):
+        changed = False
+        i = 0
+        while i < m - 1:
+            j = min(i + window, m - 1)
+            if j - i >= 2:
+                old = 0.0
+                for s in range(i, j):
+                    old += _step_cost(pbuf[s], pbuf[s + 1], w, h, ndim)
+                state[0] += 1
+                _mark_corridor(pbuf, i, j, w, h, d, ndim, radius, allowed, state[0])
+                state[1] += 1
+                new = _corridor_astar(
+                    nbr, cost, w, h, ndim, pbuf[i], pbuf[j], allowed, state[0], g, gst, parent, closed,
+                    state[1], keys, nodes, reads,
+                )
+                if new < old - 1e-9:
+                    state[2] += 1
+                    m = _splice(pbuf, m, i, j, pbuf[j], parent, qbuf, where, wst, state[2])
+                    changed = True
+            if j >= m - 1:
+                break
+            i += stride
+        if not changed:
+            break
+    return m
+
+
+class LocalSearch:
+    """Reusable buffers of the bounded-window local search on one grid.
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+    window : int
+        W: largest span of a re-planned segment, in path cells (>= 2).
+    radius : int
+        r: corridor radius (Chebyshev, cells) around the segment, 0 <= r <= 8.
+    max_passes : int
+        Passes over the path at most (a pass that changes nothing stops earlier).
+
+    Attributes
+    ----------
+    reads : numpy.ndarray of uint8
+        1 for every cell whose neighbour row the search has read (instrumentation).
+    calls : int
+        Number of :meth:`improve` calls.
+    """
+
+    def __init__(self, grid: GridMap, window: int = 16, radius: int = 3, max_passes: int = 4) -> None:
+        self.grid = grid
+        self.window = int(window)
+        self.radius = int(radius)
+        self.max_passes = int(max_passes)
+        n = grid.n_cells
+        self.bufs_i = np.zeros((6, n), dtype=np.int64)
+        self.g = np.zeros(n)
+        span = 2 * self.radius + 1
+        corridor = min(n, (self.window + 1) * span**grid.ndim)
+        cap = corridor * grid.n_dirs + 1
+        self.keys = np.zeros(cap)
+        self.nodes = np.zeros(cap, dtype=np.int64)
+        self.qbuf = np.zeros(n + 1, dtype=np.int64)
+        self.pbuf = np.zeros(n + 1, dtype=np.int64)
+        self.state = np.zeros(3, dtype=np.int64)
+        self.reads = np.zeros(n, dtype=np.uint8)
+        self.calls = 0
+        size = grid.size
+        self._dims = (int(size[0]), int(size[1]), int(size[2]) if grid.ndim == 3 else 1, grid.ndim)
+
+    def improve(self, path: np.ndarray) -> np.ndarray:
+        """The improved copy of the linear-index cell path *path* (never longer).
+
+        Parameters
+        ----------
+        path : numpy.ndarray of int
+            A simple legal cell path (linear indices).
+
+        Returns
+        -------
+        numpy.ndarray of int64
+            The improved simple path with the same end cells.
+        """
+        self.calls += 1
+        m = int(path.shape[0])
+        if m < 3:
+            return np.asarray(path, dtype=np.int64).copy()
+        self.pbuf[:m] = path
+        w, h, d, ndim = self._dims
+        m = _improve(
+            self.grid.neighbours,
+            self.grid.step_cost,
+            w,
+            h,
+            d,
+            ndim,
+            self.pbuf,
+            m,
+            self.window,
+            self.radius,
+            self.max_passes,
+            self.bufs_i,
+            self.g,
+            self.keys,
+            self.nodes,
+            self.qbuf,
+            self.state,
+            self.reads,
+        )
+        return self.pbuf[:m].copy()
+
+
+def improve_path(
+    grid: GridMap, path: np.ndarray, window: int = 16, radius: int = 3, max_passes: int = 4
+) -> np.ndarray:
+    """One-shot :meth:`LocalSearch.improve` of *path* (see the module docstring).
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+    path : numpy.ndarray of int
+        A simple legal cell path (linear indices).
+    window, radius, max_passes : int
+        As in :class:`LocalSearch`.
+
+    Returns
+    -------
+    numpy.ndarray of int64
+        The improved path.
+    """
+    return LocalSearch(grid, window, radius, max_passes).improve(np.asarray(path, dtype=np.int64))
