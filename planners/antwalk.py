@@ -316,7 +316,9 @@ class Colony:
         self.grid = grid
         self.start = int(start)
         self.goal = int(goal)
-        self.log_eta, self.field, self.heuristic_reads = heuristic_log_eta(grid, self.goal, heuristic, epsilon)
+        self.log_eta, self.field, self.heuristic_reads = heuristic_log_eta(
+            grid, self.goal, heuristic, epsilon
+        )
         self.tau = (
             np.array(pheromone, dtype=float, copy=True)
             if pheromone is not None

@@ -346,7 +346,7 @@ def canonical_heuristic(value: str) -> str:
     """
     value = HEURISTIC_ALIASES.get(value, value)
     if value not in HEURISTICS:
-        check_unknown([value], HEURISTICS, "heuristics")
+        check_unknown([value], (*HEURISTICS, *HEURISTIC_ALIASES), "heuristics")
     return value
 
 

@@ -28,7 +28,7 @@ import numpy as np
 from dmeda_ctrl.errors import MapError
 
 from .astar import astar_search
-from .base import Planner, PlanningProblem, make_rng, planner
+from .base import Planner, PlanningProblem, Termination, make_rng, planner
 from .grid import GridMap, grid_map
 
 __all__ = [
@@ -38,6 +38,7 @@ __all__ = [
     "movingai_benchmark",
     "grid3d_benchmark",
     "replanning_benchmark",
+    "walk_throughput",
     "DEFAULT_ALGORITHMS",
 ]
 
@@ -61,10 +62,13 @@ def random_connected_grid(
     raise MapError(f"no connected random map of density {density} in {max_tries} tries")
 
 
-def _build(spec: str | Planner, overrides: Mapping[str, Any] | None) -> Planner:
+def _build(
+    spec: str | Planner, overrides: Mapping[str, Any] | None, termination: Termination | None = None
+) -> Planner:
     if isinstance(spec, Planner):
         return spec
-    return planner(spec, dict((overrides or {}).get(spec, {})))
+    term = termination if termination is not None and spec != "astar" else None
+    return planner(spec, dict((overrides or {}).get(spec, {})), termination=term)
 
 
 def _measure(algo: Planner, problem: PlanningProblem, seed: int, memory: bool):
@@ -80,11 +84,20 @@ def _measure(algo: Planner, problem: PlanningProblem, seed: int, memory: bool):
     return result, peak
 
 
-def _summary(ratios: list, times: list, peaks: list, found: int, total: int, algo: Planner) -> dict[str, Any]:
+def _summary(
+    ratios: list, times: list, peaks: list, found: int, total: int, algo: Planner, walks: list | None = None
+) -> dict[str, Any]:
     finite = [r for r in ratios if math.isfinite(r)]
+    walks = walks or []
+    spent = sum(walks)
     return {
         "algorithm": algo.name,
         "heuristic": algo.heuristic,
+        "local_search": str(getattr(algo.options, "local_search", "none")),
+        "walks_min": min(walks) if walks else None,
+        "walks_max": max(walks) if walks else None,
+        "walks_mean": statistics.fmean(walks) if walks else None,
+        "walks_per_s": 1000.0 * spent / sum(times) if spent and sum(times) > 0 else None,
         "problems": total,
         "solved": found,
         "success_rate": found / total if total else math.nan,
@@ -105,8 +118,10 @@ def random_grid_benchmark(
     seed: int = 0,
     options: Mapping[str, Mapping[str, Any]] | None = None,
     memory: bool = True,
+    labels: Sequence[str] | None = None,
+    termination: Termination | None = None,
 ) -> dict[str, Any]:
-    """Success, length ratio to A*, time and memory of planners on random connected grids.
+    """Success, length ratio to A*, time, memory and ant walks of planners on random connected grids.
 
     Parameters
     ----------
@@ -124,6 +139,17 @@ def random_grid_benchmark(
         Per-algorithm option overrides, e.g. ``{"mmas": {"heuristic": "local"}}``.
     memory : bool
         Also measure the tracemalloc peak (one extra traced run per map).
+    labels : sequence of str, optional
+        Result keys, one per algorithm (default: the planner name, or name:heuristic).
+    termination : Termination, optional
+        Stopping rule of every planner built from a name (not A*), e.g. an equal walk
+        budget ``Termination(max_evaluations=400)``.
+
+    Returns
+    -------
+    dict
+        ``size``, ``density``, ``maps``, ``seed`` and ``results``: key -> summary (success,
+        mean/max ratio, median time, peak memory, walks min/max/mean, walks per second).
     """
     shape = (int(size), int(size)) if isinstance(size, (int, np.integer)) else tuple(int(s) for s in size)
     rng = make_rng(seed)
@@ -137,21 +163,72 @@ def random_grid_benchmark(
         "seed": seed,
         "results": {},
     }
-    for spec in algorithms:
-        algo = _build(spec, options)
+    for n, spec in enumerate(algorithms):
+        algo = _build(spec, options, termination)
         warm_grid = instances[0][0]
         algo.solve(PlanningProblem(warm_grid, start, goal), seed=0)  # numba compile / cache load
-        ratios, times, peaks, found = [], [], [], 0
+        ratios, times, peaks, walks, found = [], [], [], [], 0
         for m, (grid, optimum) in enumerate(instances):
             res, peak = _measure(algo, PlanningProblem(grid, start, goal), seed + m, memory)
             times.append(res.time_ms)
             peaks.append(peak)
+            walks.append(int(res.info.get("walks", 0)))
             if res.found:
                 found += 1
                 ratios.append(res.length / optimum)
-        key = algo.name if algo.name not in out["results"] else f"{algo.name}:{algo.heuristic}"
-        out["results"][key] = _summary(ratios, times, peaks, found, len(instances), algo)
+        if labels is not None:
+            key = labels[n]
+        else:
+            key = algo.name if algo.name not in out["results"] else f"{algo.name}:{algo.heuristic}"
+        out["results"][key] = _summary(ratios, times, peaks, found, len(instances), algo, walks)
     return out
+
+
+def walk_throughput(
+    size: int = 50,
+    density: float = 0.25,
+    maps: int = 5,
+    walks: int = 2000,
+    seed: int = 0,
+    heuristic: str = "detour",
+) -> dict[str, Any]:
+    """Ant walks per second of the compiled walk alone (uniform pheromone, α = 1, β = 3, q0 = 0.5).
+
+    Parameters
+    ----------
+    size, density, maps, seed
+        Random connected ``size``×``size`` maps, corner to corner.
+    walks : int
+        Walks timed per map (in batches of 10 ants).
+    heuristic : str
+        Ant heuristic.
+
+    Returns
+    -------
+    dict
+        ``walks_per_s`` (median over maps), ``per_map`` and the mean cells per walk.
+    """
+    from .antwalk import Colony
+
+    rng = make_rng(seed)
+    rates, cells = [], []
+    for _ in range(int(maps)):
+        grid, _ = random_connected_grid((size, size), density, rng)
+        colony = Colony(grid, 0, grid.n_cells - 1, heuristic, 0.1, 10, 1.0)
+        colony.walk(10, 1.0, 3.0, 0.5, rng)  # compile / cache load
+        t0 = time.perf_counter()
+        for _ in range(max(1, int(walks) // 10)):
+            colony.walk(10, 1.0, 3.0, 0.5, rng)
+            cells.append(float(colony.lens[:10].mean()))
+        rates.append(10 * max(1, int(walks) // 10) / (time.perf_counter() - t0))
+    return {
+        "size": size,
+        "density": density,
+        "heuristic": heuristic,
+        "walks_per_s": statistics.median(rates),
+        "per_map": rates,
+        "mean_path_cells": statistics.fmean(cells),
+    }
 
 
 def run_scenarios(
@@ -223,8 +300,30 @@ def movingai_benchmark(
     algorithm: str | Planner = "de-mmaco",
     seed: int = 0,
     options: Mapping[str, Any] | None = None,
+    termination: Termination | None = None,
 ) -> dict[str, Any]:
-    """Run a planner on a Moving AI map's scenario file (default ``MAP.scen`` beside the map)."""
+    """Run a planner on a Moving AI map's scenario file (default ``MAP.scen`` beside the map).
+
+    Parameters
+    ----------
+    map_path, scen_path : path
+        The ``.map`` file and its scenarios (default ``MAP.scen``).
+    limit : int, optional
+        Only the first *limit* scenario lines.
+    algorithm : str or Planner
+        The planner.
+    seed : int
+        Seed of scenario k is ``seed + k``.
+    options : mapping, optional
+        Planner options (with a name).
+    termination : Termination, optional
+        Stopping rule (with a name; not for A*).
+
+    Returns
+    -------
+    dict
+        :func:`run_scenarios` summary plus ``wall_time_s``.
+    """
     from .mapio import load_map, read_scenario
 
     grid = load_map(map_path)
@@ -232,7 +331,11 @@ def movingai_benchmark(
     problems = read_scenario(scen)
     if limit is not None:
         problems = problems[: int(limit)]
-    algo = algorithm if isinstance(algorithm, Planner) else planner(algorithm, dict(options or {}))
+    if isinstance(algorithm, Planner):
+        algo = algorithm
+    else:
+        term = termination if algorithm != "astar" else None
+        algo = planner(algorithm, dict(options or {}), termination=term)
     if problems:
         first = problems[0]
         algo.solve(PlanningProblem(grid, first.start, first.start), seed=0)
@@ -252,9 +355,26 @@ def grid3d_benchmark(
     seed: int = 0,
     options: Mapping[str, Mapping[str, Any]] | None = None,
     memory: bool = False,
+    labels: Sequence[str] | None = None,
+    termination: Termination | None = None,
 ) -> dict[str, Any]:
-    """:func:`random_grid_benchmark` on ``depth × height × width`` 3D grids (26-connected)."""
-    return random_grid_benchmark((depth, height, width), density, maps, algorithms, seed, options, memory)
+    """:func:`random_grid_benchmark` on ``depth × height × width`` 3D grids (26-connected).
+
+    Parameters
+    ----------
+    width, height, depth : int
+        Grid size.
+    density, maps, algorithms, seed, options, memory, labels, termination
+        As in :func:`random_grid_benchmark`.
+
+    Returns
+    -------
+    dict
+        As :func:`random_grid_benchmark`.
+    """
+    return random_grid_benchmark(
+        (depth, height, width), density, maps, algorithms, seed, options, memory, labels, termination
+    )
 
 
 def replanning_benchmark(
@@ -264,8 +384,24 @@ def replanning_benchmark(
     n_obstacles: int = 5,
     algorithms: Sequence[str] = ("de-mmaco", "astar"),
     seed: int = 0,
+    termination: Termination | None = None,
 ) -> dict[str, Any]:
-    """Success rate, re-plans and travelled-length ratio of dynamic replanning on random maps."""
+    """Success rate, re-plans and travelled-length ratio of dynamic replanning on random maps.
+
+    Parameters
+    ----------
+    size, density, runs, n_obstacles, seed
+        Random connected maps and the number of wandering obstacles.
+    algorithms : sequence of str
+        Planner names.
+    termination : Termination, optional
+        Stopping rule of each re-plan (not for A*), e.g. an equal walk budget.
+
+    Returns
+    -------
+    dict
+        Per algorithm: success rate, mean re-plans, travelled ratio, median planning time.
+    """
     from .replanning import replan_dynamic
 
     rng = make_rng(seed)
@@ -281,7 +417,13 @@ def replanning_benchmark(
         ok, replans, ratios, times = 0, [], [], []
         for k, (grid, optimum) in enumerate(instances):
             res = replan_dynamic(
-                grid, (0, 0), (size - 1, size - 1), algorithm=name, n_obstacles=n_obstacles, seed=seed + k
+                grid,
+                (0, 0),
+                (size - 1, size - 1),
+                algorithm=name,
+                n_obstacles=n_obstacles,
+                seed=seed + k,
+                termination=termination if name != "astar" else None,
             )
             ok += int(res.success)
             replans.append(res.replans)

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.options import require_bool, require_in_range, require_int, require_positive
+from dmeda_ctrl.options import require_in_range, require_int, require_positive
 
 from .antwalk import Colony
 from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic

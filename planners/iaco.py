@@ -2,8 +2,9 @@
 
 A representative of the "improved ACO" family the paper compares with:
 
-* heuristic ``goal`` by default, η_ij = 1/(d_ij + h_j) with the octile distance h
-  (any of ``local``/``goal``/``field`` may be chosen for side-by-side runs);
+* the heuristics and the local search of the other ant planners (default ``detour`` and the
+  bounded-window search, so that comparisons share information), any of
+  :data:`~dmeda_ctrl.planners.base.HEURISTICS` may be chosen;
 * Ant-System deposit: every successful ant k adds Q/L_k on its edges, plus an elitist
   deposit ``elite``·Q/L_best on the global-best path;
 * adaptive evaporation: ρ starts at ``rho_max`` and decays geometrically
@@ -11,7 +12,8 @@ A representative of the "improved ACO" family the paper compares with:
   after ``stagnation_reset`` iterations without improvement ρ jumps back to ``rho_max``
   to forget stale trails (diversification);
 * τ has a floor ``tau_floor``·τ0 so no edge becomes unreachable; no upper bound (not MMAS);
-* optional ``local_search``: the iteration-best ant is shortcut by line of sight (as in MMAS).
+* ``local_search`` on the ``ls_ants`` best ants of an iteration before the deposit (as in MMAS);
+* ``termination.max_evaluations`` counts ant walks and is met exactly.
 """
 
 from __future__ import annotations
@@ -23,7 +25,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from dmeda_ctrl.options import (
-    require_bool,
     require_in_range,
     require_int,
     require_nonnegative,
@@ -33,13 +34,15 @@ from dmeda_ctrl.options import (
 from .antwalk import Colony, deposit_many
 from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic
 from .grid import octile_distance
+from .mmas import check_window, colony_info
 
 __all__ = ["IACOOptions", "IACOPlanner"]
 
 
 @dataclass(frozen=True)
 class IACOOptions:
-    """Options of :class:`IACOPlanner` (see the module docstring)."""
+    """Options of :class:`IACOPlanner` (see the module docstring; local-search fields as in
+    :class:`~dmeda_ctrl.planners.mmas.MMASOptions`)."""
 
     n_ants: int = 10
     alpha: float = 1.0
@@ -52,13 +55,16 @@ class IACOOptions:
     rho_decay: float = 0.9
     stagnation_reset: int = 6
     tau_floor: float = 1e-3
-    heuristic: str = "goal"
+    heuristic: str = "detour"
     epsilon: float = 0.1
-    local_search: bool = False
+    local_search: str = "window"
+    ls_window: int = 24
+    ls_radius: int = 4
+    ls_passes: int = 2
+    ls_ants: int = 1
 
     def __post_init__(self) -> None:
         require_int("n_ants", self.n_ants, 1)
-        require_bool("local_search", self.local_search)
         require_int("stagnation_reset", self.stagnation_reset, 1)
         require_positive("alpha", self.alpha)
         require_nonnegative("beta", self.beta)
@@ -70,23 +76,41 @@ class IACOOptions:
         require_in_range("rho_decay", self.rho_decay, 0.0, 1.0, low_open=True)
         require_in_range("tau_floor", self.tau_floor, 0.0, 1.0, low_open=True)
         require_positive("epsilon", self.epsilon)
-        check_heuristic(self.heuristic)
+        object.__setattr__(self, "heuristic", check_heuristic(self.heuristic))
+        check_window(self)
 
 
 class IACOPlanner(Planner):
-    """IACO baseline (Ant System + elitism + adaptive evaporation, goal-directed η)."""
+    """IACO baseline (Ant System + elitism + adaptive evaporation)."""
 
     name = "iaco"
     Options = IACOOptions
-    default_termination = Termination(max_iterations=60, stagnation=15)
+    default_termination = Termination(max_evaluations=400, stagnation=15)
+
+    def _iteration(self, colony: Colony, n: int, rho: float, tau0: float, rng: np.random.Generator) -> bool:
+        """Walks, local search, Ant-System + elitist deposit; False if the goal is unreachable."""
+        o = self.options
+        a = colony.walk(n, o.alpha, o.beta, o.q0, rng)
+        if a < 0 or not np.isfinite(colony.lengths[:n]).all():
+            return False
+        if colony.local_search != "none":
+            for k in np.argsort(colony.lengths[:n], kind="stable")[: o.ls_ants]:
+                colony.improve(int(k))
+        amounts = o.q / colony.lengths[:n]
+        deposit_many(
+            colony.tau, rho, colony.paths[:n], colony.dirs[:n], colony.lens[:n], amounts, o.tau_floor * tau0
+        )
+        if o.elite > 0 and colony.best_path is not None and colony.best_dirs is not None:
+            bp, bd = colony.best_path, colony.best_dirs
+            colony.tau[bp[:-1], bd[:-1]] += o.elite * o.q / colony.best_length
+        return True
 
     def _solve(
         self, problem: PlanningProblem, rng: np.random.Generator, pheromone: np.ndarray | None
     ) -> RawPlan:
-        o = self.options
+        o, term = self.options, self.termination
         t0 = time.perf_counter()
-        bound = max(octile_distance(problem.start, problem.goal), 1.0)
-        tau0 = o.q / bound
+        tau0 = o.q / max(octile_distance(problem.start, problem.goal), 1.0)
         colony = Colony(
             problem.grid,
             problem.start_index,
@@ -96,37 +120,31 @@ class IACOPlanner(Planner):
             o.n_ants,
             tau0,
             pheromone,
+            o.local_search,
+            o.ls_window,
+            o.ls_radius,
+            o.ls_passes,
         )
         empty = np.zeros(0, dtype=np.int64)
         if colony.unreachable:
             return RawPlan(empty, pheromone=colony.tau)
         rho = o.rho_max
         history: list[float] = []
-        since, since_reset, it = 0, 0, 0
+        walks: list[int] = []
         rhos: list[float] = []
+        since, since_reset, it = 0, 0, 0
         while True:
             it += 1
             before = colony.best_length
-            a = colony.walk(o.n_ants, o.alpha, o.beta, o.q0, rng)
-            if a < 0 or not np.isfinite(colony.lengths[: o.n_ants]).all():
-                return RawPlan(empty, iterations=it, history=history, pheromone=colony.tau)
-            if o.local_search:
-                colony.improve(a)
-            n = o.n_ants
-            amounts = o.q / colony.lengths[:n]
-            deposit_many(
-                colony.tau,
-                rho,
-                colony.paths[:n],
-                colony.dirs[:n],
-                colony.lens[:n],
-                amounts,
-                o.tau_floor * tau0,
+            n = (
+                o.n_ants
+                if term.max_evaluations is None
+                else min(o.n_ants, term.max_evaluations - colony.walks)
             )
-            if o.elite > 0:
-                bp, bd = colony.best_path, colony.best_dirs
-                colony.tau[bp[:-1], bd[:-1]] += o.elite * o.q / colony.best_length
+            if not self._iteration(colony, n, rho, tau0, rng):
+                return RawPlan(empty, iterations=it, history=history, pheromone=colony.tau)
             history.append(colony.best_length)
+            walks.append(colony.walks)
             rhos.append(rho)
             improved = colony.best_length < before - 1e-12
             since = 0 if improved else since + 1
@@ -135,12 +153,8 @@ class IACOPlanner(Planner):
                 rho, since_reset = o.rho_max, 0
             else:
                 rho = max(o.rho_min, o.rho_decay * rho)
-            if self.termination.done(it, since, time.perf_counter() - t0):
+            if term.done(it, since, time.perf_counter() - t0, colony.walks, colony.best_length):
                 break
-        return RawPlan(
-            colony.best_path,
-            iterations=it,
-            history=history,
-            pheromone=colony.tau,
-            info={"final_rho": rho, "mean_rho": float(np.mean(rhos)) if rhos else math.nan},
-        )
+        info = colony_info(colony, walks)
+        info.update(final_rho=rho, mean_rho=float(np.mean(rhos)) if rhos else math.nan)
+        return RawPlan(colony.best_path, iterations=it, history=history, pheromone=colony.tau, info=info)

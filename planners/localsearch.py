@@ -113,7 +113,9 @@ def _heap_pop(keys, nodes, size):
 
 
 @njit(cache=True)
-def _corridor_astar(nbr, cost, w, h, ndim, src, dst, allowed, ast, g, gst, parent, closed, sst, keys, nodes, reads):
+def _corridor_astar(
+    nbr, cost, w, h, ndim, src, dst, allowed, ast, g, gst, parent, closed, sst, keys, nodes, reads
+):
     """A* src -> dst on the cells stamped *ast* in *allowed*; returns g(dst) (inf if cut off)."""
     gst[src] = sst
     g[src] = 0.0
@@ -179,9 +181,35 @@ def _splice(pbuf, m, i, j, dst, parent, qbuf, where, wst, lst):
 
 
 @njit(cache=True)
-def _improve(nbr, cost, w, h, d, ndim, pbuf, m, window, radius, max_passes, bufs_i, bufs_f, keys, nodes, qbuf, state, reads):
+def _improve(
+    nbr,
+    cost,
+    w,
+    h,
+    d,
+    ndim,
+    pbuf,
+    m,
+    window,
+    radius,
+    max_passes,
+    bufs_i,
+    bufs_f,
+    keys,
+    nodes,
+    qbuf,
+    state,
+    reads,
+):
     """Window passes over pbuf[:m] (in place); returns the new length in cells."""
-    allowed, gst, parent, closed, where, wst = bufs_i[0], bufs_i[1], bufs_i[2], bufs_i[3], bufs_i[4], bufs_i[5]
+    allowed, gst, parent, closed, where, wst = (
+        bufs_i[0],
+        bufs_i[1],
+        bufs_i[2],
+        bufs_i[3],
+        bufs_i[4],
+        bufs_i[5],
+    )
     g = bufs_f
     stride = max(1, (window + 1) // 2)
     for _ in range(max_passes):
@@ -197,8 +225,23 @@ def _improve(nbr, cost, w, h, d, ndim, pbuf, m, window, radius, max_passes, bufs
                 _mark_corridor(pbuf, i, j, w, h, d, ndim, radius, allowed, state[0])
                 state[1] += 1
                 new = _corridor_astar(
-                    nbr, cost, w, h, ndim, pbuf[i], pbuf[j], allowed, state[0], g, gst, parent, closed,
-                    state[1], keys, nodes, reads,
+                    nbr,
+                    cost,
+                    w,
+                    h,
+                    ndim,
+                    pbuf[i],
+                    pbuf[j],
+                    allowed,
+                    state[0],
+                    g,
+                    gst,
+                    parent,
+                    closed,
+                    state[1],
+                    keys,
+                    nodes,
+                    reads,
                 )
                 if new < old - 1e-9:
                     state[2] += 1

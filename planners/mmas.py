@@ -29,7 +29,6 @@ import numpy as np
 
 from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.options import (
-    require_bool,
     require_in_range,
     require_int,
     require_nonnegative,
@@ -126,16 +125,15 @@ def check_window(options: object) -> None:
     """
     from .localsearch import MAX_RADIUS
 
-    object.__setattr__(options, "local_search", check_local_search(getattr(options, "local_search")))
-    require_int("ls_window", getattr(options, "ls_window"), 2)
-    require_int("ls_radius", getattr(options, "ls_radius"), 0)
-    if getattr(options, "ls_radius") > MAX_RADIUS:
+    object.__setattr__(options, "local_search", check_local_search(options.local_search))
+    require_int("ls_window", options.ls_window, 2)
+    require_int("ls_radius", options.ls_radius, 0)
+    if options.ls_radius > MAX_RADIUS:
         raise ConfigError(
-            f"ls_radius must be <= {MAX_RADIUS} (a bounded window around the path), "
-            f"got {getattr(options, 'ls_radius')}"
+            f"ls_radius must be <= {MAX_RADIUS} (a bounded window around the path), got {options.ls_radius}"
         )
-    require_int("ls_ants", getattr(options, "ls_ants"), 1)
-    require_int("ls_passes", getattr(options, "ls_passes"), 1)
+    require_int("ls_ants", options.ls_ants, 1)
+    require_int("ls_passes", options.ls_passes, 1)
 
 
 def new_colony(
@@ -294,7 +292,9 @@ class MMASPlanner(Planner):
             before = colony.best_length
             got = mmas_episode(colony, 1, o.n_ants, params, o, rng, term.max_evaluations)
             if math.isnan(got):
-                return RawPlan(np.zeros(0, dtype=np.int64), iterations=it, history=history, pheromone=colony.tau)
+                return RawPlan(
+                    np.zeros(0, dtype=np.int64), iterations=it, history=history, pheromone=colony.tau
+                )
             history.append(colony.best_length)
             walks.append(colony.walks)
             improved = colony.best_length < before - 1e-12

@@ -13,6 +13,12 @@ PSO (global-best topology, inertia ``w``, coefficients ``c1``/``c2``) moves ``pa
 points in the (goal bias, step) box; each particle's fitness is the grid length of the
 path of one RRT run with its parameters (fresh seed per run, ``inf`` if the RRT failed
 within ``max_samples``).  The best path over all runs is returned.
+
+Budget and local search: ``termination.max_evaluations`` counts RRT path constructions
+and is met exactly; the ``ls_ants`` shortest paths of each PSO iteration are improved by
+the same local search as the ant planners (``local_search``, default the bounded-window
+search of :mod:`~dmeda_ctrl.planners.localsearch`).  Note that the RRT samples free cells
+of the whole map: unlike the ant planners it reads the map everywhere.
 """
 
 from __future__ import annotations
@@ -32,6 +38,8 @@ from dmeda_ctrl.options import (
 
 from ._numba import njit
 from .base import Planner, PlanningProblem, RawPlan, Termination
+from .localsearch import LocalSearch
+from .mmas import check_window
 from .postprocess import (
     _coords,
     _segment,
@@ -139,7 +147,8 @@ def rrt_tree(
 
 @dataclass(frozen=True)
 class PSORRTOptions:
-    """Options of :class:`PSORRTPlanner` (see the module docstring)."""
+    """Options of :class:`PSORRTPlanner` (see the module docstring; local-search fields as in
+    :class:`~dmeda_ctrl.planners.mmas.MMASOptions`)."""
 
     particles: int = 6
     goal_bias_range: tuple = (0.02, 0.5)
@@ -149,8 +158,14 @@ class PSORRTOptions:
     c1: float = 1.5
     c2: float = 1.5
     heuristic: str = "none"
+    local_search: str = "window"
+    ls_window: int = 24
+    ls_radius: int = 4
+    ls_passes: int = 2
+    ls_ants: int = 1
 
     def __post_init__(self) -> None:
+        check_window(self)
         require_int("particles", self.particles, 1)
         require_int("max_samples", self.max_samples, 1)
         lo, hi = (float(v) for v in self.goal_bias_range)
@@ -175,13 +190,13 @@ class PSORRTPlanner(Planner):
 
     name = "pso-rrt"
     Options = PSORRTOptions
-    default_termination = Termination(max_iterations=6, stagnation=3)
+    default_termination = Termination(max_evaluations=36, stagnation=3)
 
     def _rrt_path(
         self, problem: PlanningProblem, bias: float, step: float, rng: np.random.Generator, bufs: tuple
     ) -> np.ndarray | None:
         grid = problem.grid
-        nodes, parent, free_cells, lookup = bufs
+        nodes, parent, free_cells, lookup = bufs[:4]
         in_tree = np.zeros(grid.n_cells, dtype=np.uint8)
         w, h = int(grid.size[0]), int(grid.size[1])
         count = rrt_tree(
@@ -210,19 +225,42 @@ class PSORRTPlanner(Planner):
         short = rasterize(grid, shortcut(grid, cells))
         return short if short is not None else cells
 
+    def _paths(
+        self, problem: PlanningProblem, x: np.ndarray, n: int, rng: np.random.Generator, bufs: tuple
+    ) -> tuple[list[np.ndarray | None], np.ndarray]:
+        """RRT paths of the first *n* particles (best ``ls_ants`` improved) and their lengths."""
+        o, grid = self.options, problem.grid
+        paths = [self._rrt_path(problem, x[i, 0], x[i, 1], rng, bufs) for i in range(n)]
+        lengths = np.array([path_length_indices(grid, p) if p is not None else math.inf for p in paths])
+        ls = bufs[4]
+        if ls is not None or o.local_search == "shortcut":
+            for i in np.argsort(lengths, kind="stable")[: o.ls_ants]:
+                p = paths[i]
+                if p is None:
+                    continue
+                better = ls.improve(p) if ls is not None else rasterize(grid, shortcut(grid, p))
+                if better is not None:
+                    better = remove_loops(better)
+                    new = path_length_indices(grid, better)
+                    if new < lengths[i]:
+                        paths[i], lengths[i] = better, new
+        return paths, lengths
+
     def _solve(
         self, problem: PlanningProblem, rng: np.random.Generator, pheromone: np.ndarray | None
     ) -> RawPlan:
-        o = self.options
+        o, term = self.options, self.termination
         grid = problem.grid
         t0 = time.perf_counter()
         free_cells = np.flatnonzero(~grid.blocked.ravel()).astype(np.int64)
         cap = grid.n_cells + 8 * sum(grid.size) + 64
+        ls = LocalSearch(grid, o.ls_window, o.ls_radius, o.ls_passes) if o.local_search == "window" else None
         bufs = (
             np.zeros(cap, dtype=np.int64),
             np.zeros(cap, dtype=np.int64),
             free_cells,
             direction_lookup(grid),
+            ls,
         )
         lo = np.array([o.goal_bias_range[0], o.step_range[0]])
         hi = np.array([o.goal_bias_range[1], o.step_range[1]])
@@ -233,25 +271,33 @@ class PSORRTPlanner(Planner):
         best_path, best_len = None, math.inf
         gbest = x[0].copy()
         history: list[float] = []
-        since, it = 0, 0
+        walks: list[int] = []
+        since, it, runs = 0, 0, 0
         while True:
             it += 1
             before = best_len
-            for i in range(o.particles):
-                path = self._rrt_path(problem, x[i, 0], x[i, 1], rng, bufs)
-                length = path_length_indices(grid, path) if path is not None else math.inf
-                if length < pfit[i]:
-                    pfit[i], pbest[i] = length, x[i].copy()
-                if length < best_len:
-                    best_len, best_path, gbest = length, path, x[i].copy()
+            n = o.particles if term.max_evaluations is None else min(o.particles, term.max_evaluations - runs)
+            paths, lengths = self._paths(problem, x, n, rng, bufs)
+            runs += n
+            for i in range(n):
+                if lengths[i] < pfit[i]:
+                    pfit[i], pbest[i] = lengths[i], x[i].copy()
+                if lengths[i] < best_len:
+                    best_len, best_path, gbest = float(lengths[i]), paths[i], x[i].copy()
             history.append(best_len)
+            walks.append(runs)
             since = 0 if best_len < before - 1e-12 else since + 1
-            if self.termination.done(it, since, time.perf_counter() - t0):
+            if term.done(it, since, time.perf_counter() - t0, runs, best_len):
                 break
             r1, r2 = rng.random((o.particles, 2)), rng.random((o.particles, 2))
-            v = o.w * v + o.c1 * r1 * (pbest - x) + o.c2 * r2 * (gbest - x)
-            v = np.clip(v, -0.5 * span, 0.5 * span)
+            v = np.clip(o.w * v + o.c1 * r1 * (pbest - x) + o.c2 * r2 * (gbest - x), -0.5 * span, 0.5 * span)
             x = np.clip(x + v, lo, hi)
-        info = {"goal_bias": float(gbest[0]), "step": float(gbest[1]), "rrt_runs": it * o.particles}
+        info = {
+            "goal_bias": float(gbest[0]),
+            "step": float(gbest[1]),
+            "rrt_runs": runs,
+            "walks": runs,
+            "history_walks": walks,
+        }
         path = best_path if best_path is not None else np.zeros(0, dtype=np.int64)
         return RawPlan(path, iterations=it, history=history, info=info)

@@ -27,7 +27,7 @@ import numpy as np
 
 from dmeda_ctrl.errors import ConfigError
 
-from .base import PlanningProblem, make_rng, planner
+from .base import PlanningProblem, PlanResult, Termination, make_rng, planner
 from .grid import GridMap
 
 __all__ = ["ReplanningResult", "replan_dynamic", "step_cells"]
@@ -96,6 +96,68 @@ def _blocked(path: list, occupied: set) -> bool:
     return any(c in occupied for a, b in zip(path[:-1], path[1:]) for c in step_cells(a, b))
 
 
+def _move_obstacles(
+    grid: GridMap,
+    obstacles: list,
+    pos: tuple[int, ...],
+    goal: tuple[int, ...],
+    rng: np.random.Generator,
+    stay: float,
+) -> None:
+    """One random step of every obstacle (in place), never onto the robot, the goal or another obstacle."""
+    occupied_now = set(obstacles)
+    for i, o in enumerate(obstacles):
+        if rng.random() < stay:
+            continue
+        row = grid.neighbours[grid.index(o)]
+        moves = [c for c in grid.cells(row[row >= 0]) if c not in occupied_now and c != pos and c != goal]
+        if moves:
+            new = moves[int(rng.integers(len(moves)))]
+            occupied_now.discard(o)
+            occupied_now.add(new)
+            obstacles[i] = new
+
+
+def _follow(
+    grid: GridMap,
+    start: tuple[int, ...],
+    goal: tuple[int, ...],
+    obstacles: list,
+    plan: Any,
+    rng: np.random.Generator,
+    stay: float,
+    max_steps: int,
+) -> tuple[list, int, int, int, list, float]:
+    """Drive from *start* along planned routes; returns (travelled, replans, waits, steps, trace, ms)."""
+    res = plan(start, None)
+    time_ms = res.time_ms
+    pheromone = res.pheromone
+    route = list(res.path) if res.found else []
+    pos = start
+    travelled = [start]
+    replans = waits = steps = 0
+    trace = [list(obstacles)]
+    while pos != goal and steps < max_steps:
+        steps += 1
+        _move_obstacles(grid, obstacles, pos, goal, rng, stay)
+        trace.append(list(obstacles))
+        occupied = set(obstacles)
+        if not route or _blocked(route, occupied):
+            replans += 1
+            res = plan(pos, pheromone)
+            time_ms += res.time_ms
+            if res.pheromone is not None:
+                pheromone = res.pheromone
+            route = list(res.path) if res.found else []
+        if len(route) >= 2 and not any(c in occupied for c in step_cells(route[0], route[1])):
+            route = route[1:]
+            pos = route[0]
+            travelled.append(pos)
+        else:
+            waits += 1
+    return travelled, replans, waits, steps, trace, time_ms
+
+
 def replan_dynamic(
     grid: GridMap,
     start: Sequence[int],
@@ -107,6 +169,7 @@ def replan_dynamic(
     stay_probability: float = 0.2,
     warm_start: bool = True,
     options: Mapping[str, Any] | None = None,
+    termination: Termination | None = None,
 ) -> ReplanningResult:
     """Follow a planned path while *n_obstacles* cells wander; replan when the path is blocked.
 
@@ -130,6 +193,13 @@ def replan_dynamic(
         Pass the previous pheromone to colony planners on a re-plan.
     options : mapping, optional
         Planner options.
+    termination : Termination, optional
+        Stopping rule of every (re-)plan.
+
+    Returns
+    -------
+    ReplanningResult
+        Success, re-plans, steps, waits, travelled path and length, planning time.
     """
     from .grid import octile_distance
 
@@ -140,7 +210,7 @@ def replan_dynamic(
     rng = make_rng(seed)
     problem = PlanningProblem(grid, start, goal)
     start, goal = problem.start, problem.goal
-    algo = planner(algorithm, dict(options or {}))
+    algo = planner(algorithm, dict(options or {}), termination=termination)
     if max_steps is None:
         max_steps = int(4 * (octile_distance(start, goal) + 10))
     free = [c for c in grid.cells(np.flatnonzero(~grid.blocked.ravel())) if c not in (start, goal)]
@@ -150,55 +220,18 @@ def replan_dynamic(
         [free[i] for i in rng.choice(len(free), size=n_obstacles, replace=False)] if n_obstacles else []
     )
 
-    def plan(from_cell, pheromone):
+    def plan(from_cell: tuple[int, ...], pheromone: np.ndarray | None) -> PlanResult:
         dyn = grid.with_blocked([o for o in obstacles if o != from_cell and o != goal]) if obstacles else grid
-        res = algo.solve(
+        return algo.solve(
             PlanningProblem(dyn, from_cell, goal), seed=rng, pheromone=pheromone if warm_start else None
         )
-        return res
 
-    res = plan(start, None)
-    time_ms = res.time_ms
-    pheromone = res.pheromone
-    route = list(res.path) if res.found else []
-    pos = start
-    travelled = [start]
-    replans = waits = steps = 0
-    trace = [list(obstacles)]
-    while pos != goal and steps < max_steps:
-        steps += 1
-        occupied_now = set(obstacles)
-        for i, o in enumerate(obstacles):
-            if rng.random() < stay_probability:
-                continue
-            moves = [
-                c
-                for c in grid.cells(grid.neighbours[grid.index(o)][grid.neighbours[grid.index(o)] >= 0])
-                if c not in occupied_now and c != pos and c != goal
-            ]
-            if moves:
-                new = moves[int(rng.integers(len(moves)))]
-                occupied_now.discard(o)
-                occupied_now.add(new)
-                obstacles[i] = new
-        trace.append(list(obstacles))
-        occupied = set(obstacles)
-        if not route or _blocked(route, occupied):
-            replans += 1
-            res = plan(pos, pheromone)
-            time_ms += res.time_ms
-            if res.pheromone is not None:
-                pheromone = res.pheromone
-            route = list(res.path) if res.found else []
-        if len(route) >= 2 and not any(c in occupied for c in step_cells(route[0], route[1])):
-            route = route[1:]
-            pos = route[0]
-            travelled.append(pos)
-        else:
-            waits += 1
+    travelled, replans, waits, steps, trace, time_ms = _follow(
+        grid, start, goal, obstacles, plan, rng, stay_probability, max_steps
+    )
     length = float(sum(math.dist(a, b) for a, b in zip(travelled[:-1], travelled[1:])))
     return ReplanningResult(
-        success=pos == goal,
+        success=travelled[-1] == goal,
         replans=replans,
         steps=steps,
         waits=waits,

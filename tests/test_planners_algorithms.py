@@ -91,7 +91,7 @@ def test_planner_properties_3d(name, problem):
     check_result(problem, fast(name).solve(problem, seed=2))
 
 
-@pytest.mark.parametrize("heuristic", ["local", "goal", "field"])
+@pytest.mark.parametrize("heuristic", ["detour", "local", "goal", "cost-to-go"])
 @pytest.mark.parametrize("name", ["mmas", "de-mmaco", "iaco"])
 @settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problem=problems())
@@ -138,11 +138,14 @@ def test_same_seed_same_path(name, heuristic):
         assert len(runs) > 1, "different seeds should explore differently"
 
 
-def test_demmaco_is_bounded_by_astar_and_near_optimal_with_field():
+def test_default_demmaco_is_bounded_by_astar_and_near_optimal():
+    # the default (detour heuristic + bounded-window local search, no whole-map search);
+    # 5 % is far above its measured mean (~1.003 on 50x50 maps), far below 'local' (~1.3)
     for seed in range(4):
         problem = _random_problem(100 + seed, size=30)
         optimum = planner("astar").solve(problem)
         res = planner("de-mmaco").solve(problem, seed=seed)
+        assert res.heuristic == "detour" and res.info["cells_read"]["heuristic"] == 0
         assert res.length >= optimum.length - 1e-9
         assert res.length <= 1.05 * optimum.length
         local = fast("de-mmaco", heuristic="local").solve(problem, seed=seed)
@@ -168,6 +171,12 @@ def test_options_and_registry_errors():
         planner("mmas", rho=1.5)
     with pytest.raises(ConfigError, match="did you mean 'field'"):
         planner("mmas", heuristic="fields")
+    with pytest.raises(ConfigError, match="did you mean 'cost-to-go'"):
+        planner("de-mmaco", heuristic="cost-to-gp")
+    with pytest.raises(ConfigError, match="did you mean 'window'"):
+        planner("iaco", local_search="windw")
+    with pytest.raises(ConfigError, match="ls_radius must be <= 8"):
+        planner("mmas", ls_radius=9)
     with pytest.raises(ConfigError, match="population must be an integer >= 4"):
         planner("de-mmaco", population=3)
     with pytest.raises(ConfigError, match="max_iterations"):
@@ -178,14 +187,15 @@ def test_options_and_registry_errors():
         planner("astar").solve(PlanningProblem(grid_map(np.zeros((2, 2))), (0, 0), (1, 1)), seed=-1)
 
 
-def test_field_heuristic_is_the_detour_of_a_step():
+def test_oracle_heuristic_is_the_exact_detour_of_a_step():
     from dmeda_ctrl.planners.antwalk import heuristic_log_eta
     from dmeda_ctrl.planners.astar import cost_to_go
 
     problem = _random_problem(9, size=12)
     grid = problem.grid
-    log_eta, field = heuristic_log_eta(grid, problem.goal_index, "field", epsilon=0.1)
+    log_eta, field, reads = heuristic_log_eta(grid, problem.goal_index, "field", epsilon=0.1)
     np.testing.assert_allclose(field, cost_to_go(grid, problem.goal_index))
+    assert reads.sum() == np.isfinite(field).sum()  # the whole reachable map is read
     i = problem.start_index
     for k in range(grid.n_dirs):
         j = grid.neighbours[i, k]
@@ -198,17 +208,19 @@ def test_field_heuristic_is_the_detour_of_a_step():
     path = astar_search(grid, problem.start_index, problem.goal_index).path
     k_opt = int(np.flatnonzero(grid.neighbours[i] == path[1])[0])
     assert log_eta[i, k_opt] == pytest.approx(math.log(10.0))
-    local, none = heuristic_log_eta(grid, problem.goal_index, "local")
-    assert none is None and local[i, k_opt] == pytest.approx(-math.log(grid.step_cost[k_opt]))
+    local, none, no_reads = heuristic_log_eta(grid, problem.goal_index, "local")
+    assert none is None and not no_reads.any()
+    assert local[i, k_opt] == pytest.approx(-math.log(grid.step_cost[k_opt]))
 
 
 def test_mmas_pheromone_stays_within_bounds():
     from dmeda_ctrl.planners.mmas import mmas_episode, new_colony
 
     problem = _random_problem(10, size=15)
-    colony = new_colony(problem, "goal", 0.1, 5, 1.0, 0.2, None)
+    o = planner("mmas", heuristic="goal", tau_ratio=20.0).options
+    colony = new_colony(problem, o, 5, 0.2, None)
     rng = np.random.default_rng(0)
-    mmas_episode(colony, 6, 5, 1.0, 3.0, 0.2, 0.3, 1.0, 20.0, "iteration", rng)
+    mmas_episode(colony, 6, 5, (1.0, 3.0, 0.2, 0.3), o, rng)
     tau_max = 1.0 / (0.2 * colony.best_length)
     assert colony.tau.max() <= tau_max * (1 + 1e-12)
     assert colony.tau.min() >= tau_max / 20.0 * (1 - 1e-12)

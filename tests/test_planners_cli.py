@@ -32,7 +32,7 @@ def test_plan_single_query_json_and_outputs(cli, tmp_path):
     out = json.loads(proc.stdout)
     for key in ("found", "length", "smoothed_length", "path", "time_ms", "algorithm", "heuristic"):
         assert key in out
-    assert out["found"] and out["algorithm"] == "de-mmaco" and out["heuristic"] == "field"
+    assert out["found"] and out["algorithm"] == "de-mmaco" and out["heuristic"] == "detour"
     assert out["path"][0] == [1, 1] and out["path"][-1] == [20, 20]
     astar = json.loads(
         cli("plan", str(LAK), "--start", "1,1", "--goal", "20,20", "-a", "astar", "--json", check=True).stdout

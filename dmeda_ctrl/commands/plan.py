@@ -3,7 +3,7 @@
 Single query::
 
     dmeda plan MAP --start X,Y[,Z] --goal X,Y[,Z] [--algorithm de-mmaco|mmas|iaco|pso-rrt|astar]
-               [--heuristic local|goal|field] [--seed N] [--json] [--trajectory REF.json] [--plot FIG.png]
+               [--heuristic detour|goal|local|cost-to-go] [--seed N] [--json] [--trajectory REF.json] [--plot FIG.png]
 
 prints ``{"found", "length", "smoothed_length", "path", "time_ms", "algorithm", "heuristic", ...}``.
 
@@ -65,10 +65,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--heuristic",
-        choices=("local", "goal", "field"),
+        choices=("detour", "goal", "local", "cost-to-go", "field"),
         default=None,
-        help="ant heuristic: local (paper, 1/d), goal (octile), field (exact cost-to-go "
-        "detour; default of de-mmaco/mmas; iaco defaults to goal)",
+        help="ant heuristic: detour (octile detour of a step; the default), goal (1/(d + octile)), "
+        "local (paper, 1/d), cost-to-go (ORACLE, guided by an exact whole-map search; alias field)",
     )
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument(
@@ -81,6 +81,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="planner option (repeatable), e.g. -o n_ants=20",
     )
     parser.add_argument("--max-iterations", type=int, default=None, help="termination: iteration budget")
+    parser.add_argument(
+        "--max-walks", type=int, default=None, help="termination: ant walks (PSO-RRT: path constructions)"
+    )
     parser.add_argument(
         "--inflate",
         type=float,
@@ -117,6 +120,8 @@ def _planner(args: argparse.Namespace):
     if args.max_iterations is not None:
         t = algo.termination
         algo.termination = dataclasses.replace(t, max_iterations=args.max_iterations)
+    if args.max_walks is not None:
+        algo.termination = dataclasses.replace(algo.termination, max_evaluations=args.max_walks)
     return algo
 
 
