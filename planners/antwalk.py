@@ -333,6 +333,7 @@ class Colony:
         self.seen = np.zeros(n, dtype=np.uint8)
         self.stamp = 0
         self.walks = 0
+        self.trace: list[tuple[int, float]] = []
         self.best_path: np.ndarray | None = None
         self.best_dirs: np.ndarray | None = None
         self.best_length = math.inf
@@ -401,6 +402,15 @@ class Colony:
         best = int(np.argmin(lengths))
         self._offer(best)
         return best
+
+    def record(self) -> None:
+        """Append ``(walks, best length)`` to :attr:`trace` (the convergence curve per walk batch).
+
+        Returns
+        -------
+        None
+        """
+        self.trace.append((int(self.walks), float(self.best_length)))
 
     def _offer(self, a: int) -> None:
         if self.lengths[a] < self.best_length - 1e-12:

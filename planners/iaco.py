@@ -103,6 +103,7 @@ class IACOPlanner(Planner):
         if o.elite > 0 and colony.best_path is not None and colony.best_dirs is not None:
             bp, bd = colony.best_path, colony.best_dirs
             colony.tau[bp[:-1], bd[:-1]] += o.elite * o.q / colony.best_length
+        colony.record()
         return True
 
     def _solve(

@@ -221,6 +221,7 @@ def mmas_iteration(
     if o.deposit == "global":
         path, dirs, length = colony.best_path, colony.best_dirs, colony.best_length
     colony.mmas_update(path, dirs, length, rho, o.q, o.tau_ratio)
+    colony.record()
     return float(colony.lengths[a])
 
 
@@ -322,12 +323,15 @@ def colony_info(colony: Colony, history_walks: list[int]) -> dict[str, Any]:
     Returns
     -------
     dict
-        ``walks``, ``history_walks``, ``local_search_calls`` and ``cells_read`` per part.
+        ``walks``, ``history_walks``, ``trace_walks``/``trace_best`` (best length after every
+        batch of walks), ``local_search_calls`` and ``cells_read`` per part.
     """
     reads = colony.read_cells()
     return {
         "walks": int(colony.walks),
         "history_walks": [int(w) for w in history_walks],
+        "trace_walks": [w for w, _ in colony.trace],
+        "trace_best": [b for _, b in colony.trace],
         "local_search_calls": int(colony.ls.calls) if colony.ls is not None else 0,
         "cells_read": {k: int(v.sum()) for k, v in reads.items()},
     }

@@ -298,6 +298,9 @@ class PSORRTPlanner(Planner):
             "rrt_runs": runs,
             "walks": runs,
             "history_walks": walks,
+            "trace_walks": walks,
+            "trace_best": history,
+            "local_search_calls": ls.calls if ls is not None else 0,
         }
         path = best_path if best_path is not None else np.zeros(0, dtype=np.int64)
         return RawPlan(path, iterations=it, history=history, info=info)

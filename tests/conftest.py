@@ -11,6 +11,8 @@ import matplotlib
 import pytest
 from hypothesis import settings
 
+from dmeda_ctrl import datasets as _datasets
+
 matplotlib.use("Agg")
 
 # CI explores the same hypothesis examples on every run (a property failure there is
@@ -20,8 +22,9 @@ if os.environ.get("CI"):
     settings.load_profile("ci")
 
 REPO = Path(__file__).resolve().parents[1]
-#: Third-party benchmark data beside the checkout (may be absent outside the dev setup).
-SHARED_BENCHMARKS = REPO.parent / "shared" / "benchmarks" / "movingai"
+#: Third-party benchmark data: $DMEDA_DATA/movingai, else ../shared/benchmarks/movingai
+#: beside the checkout (dmeda_ctrl.datasets); may be absent outside the dev setup.
+SHARED_BENCHMARKS = _datasets.movingai_dir()
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 
 
@@ -85,7 +88,15 @@ def cli():
 
 @pytest.fixture(scope="session")
 def movingai_dir() -> Path:
-    """Folder of the Moving AI benchmarks in ../shared; skips if absent."""
-    if not SHARED_BENCHMARKS.is_dir():
-        pytest.skip("shared Moving AI benchmarks not available")
+    """Folder of the Moving AI benchmarks (``dmeda_ctrl.datasets.movingai_dir``).
+
+    Absent data skips the test locally; under CI (``$CI`` set) it FAILS, so a CI run can
+    never pass silently without the benchmark data.
+    """
+    if SHARED_BENCHMARKS is None or not SHARED_BENCHMARKS.is_dir():
+        where = SHARED_BENCHMARKS if SHARED_BENCHMARKS is not None else "(no data folder)"
+        message = f"Moving AI benchmarks not found at {where}; set {_datasets.DATA_ENV}"
+        if os.environ.get("CI"):
+            pytest.fail(message + " (CI is set: the benchmark data is required)")
+        pytest.skip(message)
     return SHARED_BENCHMARKS

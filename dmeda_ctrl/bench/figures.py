@@ -10,7 +10,7 @@ from matplotlib.figure import Figure
 
 from dmeda_ctrl.models.plots import save_figure
 
-__all__ = ["fig8_figure", "fig9_figure", "fig10_figure", "fig11_figure"]
+__all__ = ["fig8_figure", "fig8_convergence", "fig9_figure", "fig10_figure", "fig11_figure"]
 
 _COLOURS = {"dme-da": "C0", "dme-da-paper-eso": "C5", "pso-ga-pid": "C1", "aco-nn": "C2", "ga-smc": "C3"}
 
@@ -141,28 +141,83 @@ def fig11_figure(runs: list[dict[str, Any]], path: Path, labels: dict[str, str])
 
 
 def fig8_figure(run: dict[str, Any], path: Path) -> None:
-    """Paths of DE-MMACO, IACO, PSO-RRT (and A*) on the Fig. 8 map."""
+    """Paths of the equal-walk configurations (and A*) on the first Fig. 8 map.
+
+    Parameters
+    ----------
+    run : dict
+        One :func:`dmeda_ctrl.bench.planning.fig8_run` result (with paths).
+    path : Path
+        PNG file.
+
+    Returns
+    -------
+    None
+    """
     from dmeda_ctrl.planners.benchmark import random_connected_grid
 
     size, density = run["size"], run["density"]
     grid, _ = random_connected_grid((size, size), density, np.random.default_rng(run["map_seed"]))
-    names = [n for n in ("de-mmaco", "iaco", "pso-rrt", "astar") if n in run["results"]]
-    fig, ax = _figure(4 * len(names), 4.6, len(names))
-    for a, n in zip(ax[0], names):
+    names = list(run["results"])
+    ncols = min(4, len(names))
+    nrows = -(-len(names) // ncols)
+    fig, ax = _figure(3.6 * ncols, 3.9 * nrows, ncols, nrows)
+    for k, a in enumerate(ax.ravel()):
+        a.set_xticks([])
+        a.set_yticks([])
+        if k >= len(names):
+            a.set_axis_off()
+            continue
+        n = names[k]
         r = run["results"][n]
         a.imshow(grid.blocked, cmap="Greys", origin="upper", interpolation="nearest")
-        if r["path"]:
+        if r.get("path"):
             p = np.asarray(r["path"], dtype=float)
             a.plot(p[:, 0], p[:, 1], "r-", lw=1.5)
         a.plot([0], [0], "go")
         a.plot([size - 1], [size - 1], "b*", ms=10)
         ratio = r["ratio_to_astar"]
-        a.set_title(
-            f"{n}: L = {r['length']:.2f}" + (f" ({ratio:.3f}× A*)" if ratio else "")
-            if r["found"]
-            else f"{n}: not found",
-            fontsize=8,
-        )
-        a.set_xticks([])
-        a.set_yticks([])
+        title = f"L = {r['length']:.2f} ({ratio:.3f}× A*)" if r["found"] else "not found"
+        a.set_title(f"{_wrap(n)}\n{title}", fontsize=7)
+    _save(fig, path)
+
+
+def _wrap(label: str, width: int = 38) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(label, width))
+
+
+def fig8_convergence(walks: list[int], curves: dict[str, dict[str, list]], path: Path) -> None:
+    """Length ratio to A* vs ant walks for every configuration in one figure (median, IQR band).
+
+    Parameters
+    ----------
+    walks : list of int
+        Checkpoints (x axis).
+    curves : dict
+        label -> ``{"q25", "median", "q75"}`` lists (None where no path yet).
+    path : Path
+        PNG file.
+
+    Returns
+    -------
+    None
+    """
+    fig, ax = _figure(9.5, 5.2)
+    a = ax[0, 0]
+    x = np.asarray(walks, dtype=float)
+    for k, (label, c) in enumerate(curves.items()):
+        med = np.array([np.nan if v is None else v for v in c["median"]], dtype=float)
+        lo = np.array([np.nan if v is None else v for v in c["q25"]], dtype=float)
+        hi = np.array([np.nan if v is None else v for v in c["q75"]], dtype=float)
+        style = "--" if "whole-map" in label else (":" if "paper" in label else "-")
+        line = a.plot(x, med, style, marker="o", ms=3, lw=1.3, color=f"C{k % 10}", label=_wrap(label, 70))[0]
+        a.fill_between(x, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
+    a.axhline(1.0, color="k", lw=0.8)
+    a.set_xscale("log")
+    a.set_xlabel("ant walks (PSO-RRT: path constructions)")
+    a.set_ylabel("length / A* (median, IQR band)")
+    a.set_title("Convergence at equal walks", fontsize=9)
+    a.legend(fontsize=6, loc="upper right")
     _save(fig, path)
