@@ -32,8 +32,8 @@ from ._numba import njit
 from .astar import _heur, cost_to_go
 from .base import ORACLE, canonical_heuristic
 from .grid import GridMap
-from .localsearch import LocalSearch
-from .postprocess import direction_lookup, path_length_indices, rasterize, remove_loops, shortcut
+from .localsearch import LocalSearch, path_cost_dirs
+from .postprocess import direction_lookup, rasterize, remove_loops, shortcut
 
 __all__ = ["heuristic_log_eta", "Colony", "walk_ants", "evaporate_deposit", "deposit_many"]
 
@@ -340,6 +340,9 @@ class Colony:
         self._lookup = direction_lookup(grid)
         self.local_search = local_search
         self.ls = LocalSearch(grid, ls_window, ls_radius, ls_passes) if local_search == "window" else None
+        self._ls_cache: dict[bytes, np.ndarray] = {}
+        self._dirbuf = np.zeros(n, dtype=np.int8)
+        self.ls_cache_hits = 0
 
     @property
     def unreachable(self) -> bool:
@@ -450,7 +453,12 @@ class Colony:
         """
         path, _, length = self.ant(a)
         if self.local_search == "window" and self.ls is not None:
-            cells: np.ndarray | None = self.ls.improve(path)
+            key = path.tobytes()  # converged colonies repeat paths: improve each one once
+            cells: np.ndarray | None = self._ls_cache.get(key)
+            if cells is None:
+                cells = self._ls_cache[key] = self.ls.improve(path)
+            else:
+                self.ls_cache_hits += 1
         elif self.local_search == "shortcut":
             cells = rasterize(self.grid, shortcut(self.grid, path))
             cells = None if cells is None else remove_loops(cells)
@@ -458,22 +466,17 @@ class Colony:
             return length
         if cells is None:
             return length
-        new_length = path_length_indices(self.grid, cells)
+        m = cells.size
+        w, h = int(self.grid.size[0]), int(self.grid.size[1])
+        new_length = path_cost_dirs(cells, self._lookup, w, h, self.grid.ndim, self._dirbuf)
         if new_length >= length - 1e-12:
             return length
-        m = cells.size
         self.paths[a, :m] = cells
-        self.dirs[a, : m - 1] = self._directions(cells)
+        self.dirs[a, : m - 1] = self._dirbuf[: m - 1]
         self.lens[a] = m
         self.lengths[a] = new_length
         self._offer(a)
         return float(new_length)
-
-    def _directions(self, cells: np.ndarray) -> np.ndarray:
-        coords = np.stack(np.unravel_index(cells, self.grid.shape)[::-1], axis=1)
-        steps = np.diff(coords, axis=0) + 1
-        codes = (steps * (3 ** np.arange(self.grid.ndim))).sum(axis=1)
-        return self._lookup[codes].astype(np.int8)
 
     def mmas_update(
         self, path: np.ndarray, dirs: np.ndarray, length: float, rho: float, q: float, ratio: float

@@ -137,6 +137,8 @@ class PlanResult:
         Euclidean length of ``smoothed_path``.
     time_ms : float
         Wall-clock planning time including set-up and post-processing.
+    cpu_ms : float
+        Process CPU time of the same span (less sensitive to other jobs on a shared machine).
     algorithm, heuristic : str
         Planner name and the heuristic it used.
     iterations : int
@@ -164,6 +166,7 @@ class PlanResult:
     seed: int | None = None
     pheromone: np.ndarray | None = field(default=None, repr=False, compare=False)
     info: dict = field(default_factory=dict)
+    cpu_ms: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (``length``/``smoothed_length`` are ``None`` when not found)."""
@@ -270,6 +273,7 @@ class Planner:
                 raise ConfigError(f"pheromone must have shape {grid.neighbours.shape}, got {pheromone.shape}")
         rng = make_rng(seed)
         t0 = time.perf_counter()
+        c0 = time.process_time()
         if problem.start == problem.goal:
             raw = RawPlan(np.array([problem.start_index], dtype=np.int64))
         else:
@@ -285,6 +289,7 @@ class Planner:
         else:
             cells, way_cells, length, smooth = [], [], math.inf, math.inf
         elapsed = (time.perf_counter() - t0) * 1000.0
+        cpu = (time.process_time() - c0) * 1000.0
         return PlanResult(
             found=found,
             path=cells,
@@ -299,6 +304,7 @@ class Planner:
             seed=seed if isinstance(seed, (int, np.integer)) else None,
             pheromone=raw.pheromone,
             info=dict(raw.info),
+            cpu_ms=cpu,
         )
 
     def __repr__(self) -> str:

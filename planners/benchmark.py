@@ -85,7 +85,14 @@ def _measure(algo: Planner, problem: PlanningProblem, seed: int, memory: bool):
 
 
 def _summary(
-    ratios: list, times: list, peaks: list, found: int, total: int, algo: Planner, walks: list | None = None
+    ratios: list,
+    times: list,
+    peaks: list,
+    found: int,
+    total: int,
+    algo: Planner,
+    walks: list | None = None,
+    cpus: list | None = None,
 ) -> dict[str, Any]:
     finite = [r for r in ratios if math.isfinite(r)]
     walks = walks or []
@@ -106,6 +113,7 @@ def _summary(
         "growth_rate_percent": 100.0 * (statistics.fmean(finite) - 1.0) if finite else math.nan,
         "median_time_ms": statistics.median(times) if times else math.nan,
         "mean_time_ms": statistics.fmean(times) if times else math.nan,
+        "median_cpu_ms": statistics.median(cpus) if cpus else math.nan,
         "peak_memory_mb": max(peaks) if peaks and not all(math.isnan(p) for p in peaks) else math.nan,
     }
 
@@ -167,12 +175,13 @@ def random_grid_benchmark(
         algo = _build(spec, options, termination)
         warm_grid = instances[0][0]
         algo.solve(PlanningProblem(warm_grid, start, goal), seed=0)  # numba compile / cache load
-        ratios, times, peaks, walks, found = [], [], [], [], 0
+        ratios, times, peaks, walks, cpus, found = [], [], [], [], [], 0
         for m, (grid, optimum) in enumerate(instances):
             res, peak = _measure(algo, PlanningProblem(grid, start, goal), seed + m, memory)
             times.append(res.time_ms)
             peaks.append(peak)
             walks.append(int(res.info.get("walks", 0)))
+            cpus.append(res.cpu_ms)
             if res.found:
                 found += 1
                 ratios.append(res.length / optimum)
@@ -180,7 +189,7 @@ def random_grid_benchmark(
             key = labels[n]
         else:
             key = algo.name if algo.name not in out["results"] else f"{algo.name}:{algo.heuristic}"
-        out["results"][key] = _summary(ratios, times, peaks, found, len(instances), algo, walks)
+        out["results"][key] = _summary(ratios, times, peaks, found, len(instances), algo, walks, cpus)
     return out
 
 
@@ -243,7 +252,7 @@ def run_scenarios(
     if grid.ndim != 2:
         raise MapError("Moving AI scenarios need a 2-D map")
     w, h = grid.size
-    ratios, times, solved, unreachable, results = [], [], 0, 0, []
+    ratios, times, cpus, solved, unreachable, results = [], [], [], 0, 0, []
     for k, p in enumerate(problems):
         if (p.width, p.height) != (w, h):
             raise MapError(
@@ -257,6 +266,7 @@ def run_scenarios(
                 )
         res = algo.solve(PlanningProblem(grid, p.start, p.goal), seed=seed + k)
         times.append(res.time_ms)
+        cpus.append(res.cpu_ms)
         if p.unreachable:
             unreachable += 1
             ok = not res.found
@@ -289,6 +299,7 @@ def run_scenarios(
         "max_length_ratio": max(ratios) if ratios else math.nan,
         "median_time_ms": statistics.median(times) if times else math.nan,
         "mean_time_ms": statistics.fmean(times) if times else math.nan,
+        "median_cpu_ms": statistics.median(cpus) if cpus else math.nan,
         "results": results,
     }
 

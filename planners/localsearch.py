@@ -5,13 +5,17 @@ The window
 A path ``p_0 … p_m`` is cut into overlapping segments ``p_i … p_j`` with ``j − i ≤ W``
 (``window``, path cells) and stride ``⌈W/2⌉``.  Each segment is re-planned by an exact A*
 (octile heuristic towards ``p_j``) that may only use the cells within Chebyshev distance
-``r`` (``radius`` ≤ :data:`MAX_RADIUS` = 8) of the segment's own cells ``p_i … p_j``.  When
+``r`` (``radius`` ≤ :data:`MAX_RADIUS` = 8) of the segment's own cells ``p_i … p_j`` *and*
+within ``r`` of the path the search was given (so later passes over a changed path never
+drift further away).  A later pass re-plans only the windows that contain a cell changed
+by the previous pass.  When
 the re-planned segment is shorter it replaces the old one (loops are removed at once, so
 the path stays simple).  Passes over the path repeat until one changes nothing or
 ``max_passes`` are done.
 
 So the local search reads the map only inside the union of the windows: every cell whose
-neighbour row it reads is within distance ``r`` of a cell of the path it was given.
+neighbour row it reads is within Chebyshev distance ``r`` of a cell of the path it was
+given (for an ant, a cell the ant visited).
 :func:`improve_path` records those cells in a caller's ``reads`` array, which the tests use
 to prove that the default planner uses no whole-map information.
 
@@ -29,7 +33,7 @@ from ._numba import njit
 from .astar import _heur
 from .grid import GridMap
 
-__all__ = ["MAX_RADIUS", "LocalSearch", "improve_path"]
+__all__ = ["MAX_RADIUS", "LocalSearch", "improve_path", "path_cost_dirs"]
 
 #: Largest corridor radius (cells) the bounded-window local search may use.
 MAX_RADIUS = 8
@@ -114,9 +118,9 @@ def _heap_pop(keys, nodes, size):
 
 @njit(cache=True)
 def _corridor_astar(
-    nbr, cost, w, h, ndim, src, dst, allowed, ast, g, gst, parent, closed, sst, keys, nodes, reads
+    nbr, cost, w, h, ndim, src, dst, allowed, ast, zone, zst, g, gst, parent, closed, sst, keys, nodes, reads
 ):
-    """A* src -> dst on the cells stamped *ast* in *allowed*; returns g(dst) (inf if cut off)."""
+    """A* src -> dst on the cells stamped *ast* in *allowed* and *zst* in *zone*; g(dst) or inf."""
     gst[src] = sst
     g[src] = 0.0
     parent[src] = -1
@@ -134,7 +138,7 @@ def _corridor_astar(
         gn = g[node]
         for k in range(n_dirs):
             nb = nbr[node, k]
-            if nb < 0 or allowed[nb] != ast or closed[nb] == sst:
+            if nb < 0 or allowed[nb] != ast or zone[nb] != zst or closed[nb] == sst:
                 continue
             cand = gn + cost[k]
             if gst[nb] != sst or cand < g[nb] - 1e-12:
@@ -210,14 +214,28 @@ def _improve(
         bufs_i[4],
         bufs_i[5],
     )
+    zone = bufs_i[6]
     g = bufs_f
     stride = max(1, (window + 1) // 2)
-    for _ in range(max_passes):
+    # the zone: cells within *radius* of the input path; re-planned segments never leave it,
+    # so every read stays within *radius* of a cell of the path the caller gave
+    state[3] += 1
+    _mark_corridor(pbuf, 0, m - 1, w, h, d, ndim, radius, zone, state[3])
+    chg = bufs_i[7]
+    for p in range(max_passes):
         changed = False
+        state[4] += 1  # this pass's id: cells of re-planned segments get it
         i = 0
         while i < m - 1:
             j = min(i + window, m - 1)
-            if j - i >= 2:
+            todo = j - i >= 2
+            if todo and p > 0:  # later passes: only windows that contain a cell changed last pass
+                todo = False
+                for s in range(i, j + 1):
+                    if chg[pbuf[s]] == state[4] - 1:
+                        todo = True
+                        break
+            if todo:
                 old = 0.0
                 for s in range(i, j):
                     old += _step_cost(pbuf[s], pbuf[s + 1], w, h, ndim)
@@ -234,6 +252,8 @@ def _improve(
                     pbuf[j],
                     allowed,
                     state[0],
+                    zone,
+                    state[3],
                     g,
                     gst,
                     parent,
@@ -245,6 +265,10 @@ def _improve(
                 )
                 if new < old - 1e-9:
                     state[2] += 1
+                    c = pbuf[j]
+                    while c >= 0:
+                        chg[c] = state[4]
+                        c = parent[c]
                     m = _splice(pbuf, m, i, j, pbuf[j], parent, qbuf, where, wst, state[2])
                     changed = True
             if j >= m - 1:
@@ -253,6 +277,30 @@ def _improve(
         if not changed:
             break
     return m
+
+
+@njit(cache=True)
+def path_cost_dirs(cells, lookup, w, h, ndim, dirs_out):
+    """Length of a legal cell path and its direction slots (``dirs_out[:m-1]``), compiled.
+
+    ``lookup`` maps the code Σ (d_i + 1)·3^i of a unit step to its slot
+    (:func:`~dmeda_ctrl.planners.postprocess.direction_lookup`).
+    """
+    total = 0.0
+    for s in range(cells.shape[0] - 1):
+        a = cells[s]
+        b = cells[s + 1]
+        dx = b % w - a % w
+        if ndim == 2:
+            dy = b // w - a // w
+            dz = 0
+        else:
+            dy = (b // w) % h - (a // w) % h
+            dz = b // (w * h) - a // (w * h)
+        code = (dx + 1) + 3 * (dy + 1) + (9 * (dz + 1) if ndim == 3 else 0)
+        dirs_out[s] = lookup[code]
+        total += math.sqrt(abs(dx) + abs(dy) + abs(dz))
+    return total
 
 
 class LocalSearch:
@@ -283,7 +331,7 @@ class LocalSearch:
         self.radius = int(radius)
         self.max_passes = int(max_passes)
         n = grid.n_cells
-        self.bufs_i = np.zeros((6, n), dtype=np.int64)
+        self.bufs_i = np.zeros((8, n), dtype=np.int64)
         self.g = np.zeros(n)
         span = 2 * self.radius + 1
         corridor = min(n, (self.window + 1) * span**grid.ndim)
@@ -292,7 +340,7 @@ class LocalSearch:
         self.nodes = np.zeros(cap, dtype=np.int64)
         self.qbuf = np.zeros(n + 1, dtype=np.int64)
         self.pbuf = np.zeros(n + 1, dtype=np.int64)
-        self.state = np.zeros(3, dtype=np.int64)
+        self.state = np.zeros(5, dtype=np.int64)
         self.reads = np.zeros(n, dtype=np.uint8)
         self.calls = 0
         size = grid.size

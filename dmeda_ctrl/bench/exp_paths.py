@@ -422,6 +422,7 @@ TARGETS = (
     ("random 50x50", "mean_length_ratio", 1.02),
     ("random 50x50", "max_length_ratio", 1.05),
     ("random 50x50", "median_time_ms", 100.0),
+    ("random 50x50", "median_cpu_ms", 100.0),
     ("random 50x50", "success_rate", 1.0),
     ("movingai", "mean_length_ratio", 1.03),
     ("random 40x40x10", "mean_length_ratio", 1.03),
@@ -522,6 +523,7 @@ def _suite_rows(suite: str, results: dict[str, dict], det: list, tim: list) -> N
                 "suite": suite,
                 "configuration": name,
                 "median_time_ms": v.get("median_time_ms"),
+                "median_cpu_ms": v.get("median_cpu_ms"),
                 "peak_memory_mb": v.get("peak_memory_mb"),
                 "walks_per_s": v.get("walks_per_s"),
             }
@@ -532,7 +534,7 @@ def _target_notes(det: list[dict], tim: list[dict]) -> list[str]:
     default = configurations(("own",))[0]["label"]
     notes = []
     for prefix, metric, bound in TARGETS:
-        table = tim if metric == "median_time_ms" else det
+        table = tim if metric in ("median_time_ms", "median_cpu_ms") else det
         for r in table:
             if (
                 r["suite"].startswith(prefix)
