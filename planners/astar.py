@@ -182,6 +182,11 @@ def astar_search(grid: GridMap, start: int, goal: int, heuristic: bool = True) -
         Linear cell indices.
     heuristic : bool
         Octile heuristic (A*) or none (Dijkstra with early exit).
+
+    Returns
+    -------
+    SearchResult
+        Path (empty if unreachable), its length and the expansion count.
     """
     n = grid.n_cells
     g, f, parent, pos, heap, closed = _buffers(n)
@@ -211,7 +216,20 @@ def astar_search(grid: GridMap, start: int, goal: int, heuristic: bool = True) -
 
 
 def cost_to_go(grid: GridMap, goal: int) -> np.ndarray:
-    """Exact shortest distance from every cell to *goal* (``inf`` where unreachable)."""
+    """Exact shortest distance from every cell to *goal* (``inf`` where unreachable).
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+    goal : int
+        Linear index of the goal.
+
+    Returns
+    -------
+    np.ndarray
+        ``(n_cells,)`` distances to the goal.
+    """
     n = grid.n_cells
     g, f, parent, pos, heap, closed = _buffers(n)
     w, h, ndim = _dims(grid)
@@ -222,7 +240,20 @@ def cost_to_go(grid: GridMap, goal: int) -> np.ndarray:
 
 
 def octile_field(grid: GridMap, goal: int) -> np.ndarray:
-    """Octile (3D: 26-neighbour analogue) distance from every cell to *goal*, ignoring obstacles."""
+    """Octile (3D: 26-neighbour analogue) distance from every cell to *goal*, ignoring obstacles.
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+    goal : int
+        Linear index of the goal.
+
+    Returns
+    -------
+    np.ndarray
+        ``(n_cells,)`` octile distances to the goal.
+    """
     coords = np.stack(np.unravel_index(np.arange(grid.n_cells), grid.shape)[::-1], axis=1)
     target = np.array(grid.cell(goal))
     d = -np.sort(-np.abs(coords - target), axis=1).astype(float)

@@ -169,7 +169,13 @@ class PlanResult:
     cpu_ms: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict (``length``/``smoothed_length`` are ``None`` when not found)."""
+        """JSON-ready dict (``length``/``smoothed_length`` are ``None`` when not found).
+
+        Returns
+        -------
+        dict[str, Any]
+            JSON-ready mapping.
+        """
         out = asdict(self)
         out.pop("pheromone")
         out["path"] = [list(c) for c in self.path]
@@ -239,7 +245,13 @@ class Planner:
 
     def warm_up(self) -> Planner:
         """Solve a 3x3 problem once so the compiled kernels are loaded (numba compile or cache
-        load), so that a following ``solve`` measures planning, not loading. Returns self."""
+        load), so that a following ``solve`` measures planning, not loading. Returns self.
+
+        Returns
+        -------
+        Planner
+            This planner.
+        """
         from .grid import grid_map
 
         self.solve(PlanningProblem(grid_map(np.zeros((3, 3))), (0, 0), (2, 2)), seed=0)
@@ -261,6 +273,11 @@ class Planner:
             Seed of the run (same seed -> same result).
         pheromone : numpy.ndarray, optional
             Warm-start pheromone ``(n_cells, K)`` for colony planners (ignored by others).
+
+        Returns
+        -------
+        PlanResult
+            Path, raw and smoothed lengths, timings, history and algorithm info.
         """
         from .postprocess import path_length_indices, remove_loops, shortcut
 
@@ -312,7 +329,18 @@ class Planner:
 
 
 def planner_class(name: str) -> type[Planner]:
-    """The planner class registered under *name* (:class:`ConfigError` with "did you mean")."""
+    """The planner class registered under *name* (:class:`ConfigError` with "did you mean").
+
+    Parameters
+    ----------
+    name : str
+        A name of :data:`PLANNERS` (aliases allowed).
+
+    Returns
+    -------
+    type[Planner]
+        The class.
+    """
     return PLANNERS[name]
 
 
@@ -328,6 +356,22 @@ def planner(
     --------
     >>> p = planner("mmas", n_ants=8, heuristic="goal")            # doctest: +SKIP
     >>> result = p.solve(PlanningProblem(grid, (0, 0), (9, 9)), seed=1)   # doctest: +SKIP
+
+    Parameters
+    ----------
+    name : str
+        A name of :data:`PLANNERS`.
+    options : Any
+        Options instance or mapping (unknown keys raise with "did you mean").
+    termination : Termination | Mapping[str, Any] | None
+        Stopping rule (default: the algorithm's).
+    **overrides
+        Option values as keywords.
+
+    Returns
+    -------
+    Planner
+        The planner.
     """
     return planner_class(name)(options, termination, **overrides)
 

@@ -51,6 +51,22 @@ def random_connected_grid(
     """Random grid (array shape) with start = first cell, goal = last cell free and connected.
 
     Returns the grid and the A* length between the corners.
+
+    Parameters
+    ----------
+    shape : Sequence[int]
+        Array shape ``(H, W)`` or ``(D, H, W)``.
+    density : float
+        Obstacle probability of each cell.
+    rng : np.random.Generator
+        Random generator.
+    max_tries : int
+        Maps drawn at most.
+
+    Returns
+    -------
+    tuple[GridMap, float]
+        The grid and the A* length between the corners.
     """
     for _ in range(max_tries):
         blocked = rng.random(tuple(shape)) < density
@@ -248,6 +264,24 @@ def run_scenarios(
     Length ratio = found length / stored optimal length.  Lines with optimal length 0 and
     start != goal are unreachable goals: solved when the planner reports not found.  Lines
     with start == goal are solved by the trivial path.  Neither enters the ratios.
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+    problems : Sequence
+        Scenario problems (:func:`~dmeda_ctrl.planners.mapio.read_scenario`).
+    algo : Planner
+        The planner.
+    seed : int
+        Seed of problem k is ``seed + k``.
+    where : str
+        Source name for error messages.
+
+    Returns
+    -------
+    dict[str, Any]
+        Per-scenario results and the summary (success, ratios, times).
     """
     if grid.ndim != 2:
         raise MapError("Moving AI scenarios need a 2-D map")

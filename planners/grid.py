@@ -22,8 +22,10 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from dmeda_ctrl.errors import MapError
 
@@ -31,7 +33,18 @@ __all__ = ["GridMap", "grid_map", "directions", "octile_distance"]
 
 
 def directions(ndim: int) -> np.ndarray:
-    """Move directions ``(K, ndim)`` in coordinate order (x, y[, z]); K = 3**ndim − 1."""
+    """Move directions ``(K, ndim)`` in coordinate order (x, y[, z]); K = 3**ndim − 1.
+
+    Parameters
+    ----------
+    ndim : int
+        2 or 3.
+
+    Returns
+    -------
+    np.ndarray
+        ``(K, ndim)`` unit steps.
+    """
     if ndim not in (2, 3):
         raise MapError(f"grids must be 2-D or 3-D, got {ndim} dimensions")
     out = [d for d in itertools.product((-1, 0, 1), repeat=ndim) if any(d)]
@@ -44,6 +57,18 @@ def octile_distance(a: Sequence[int], b: Sequence[int]) -> float:
 
     3D: with the sorted absolute differences d1 ≥ d2 ≥ d3,
     ``h = (√3 − √2) d3 + (√2 − 1) d2 + d1``.
+
+    Parameters
+    ----------
+    a : Sequence[int]
+        First cell (x, y[, z]).
+    b : Sequence[int]
+        Second cell (x, y[, z]).
+
+    Returns
+    -------
+    float
+        The distance.
     """
     d = sorted((abs(int(p) - int(q)) for p, q in zip(a, b)), reverse=True)
     if len(d) == 2:
@@ -149,19 +174,58 @@ class GridMap:
         return int(len(self.dirs))
 
     def density(self) -> float:
-        """Fraction of blocked cells."""
+        """Fraction of blocked cells.
+
+        Returns
+        -------
+        float
+            Blocked cells / all cells.
+        """
         return float(self.blocked.mean())
 
     def index(self, cell: Sequence[int]) -> int:
-        """Linear index of *cell* given in coordinates (x, y[, z]) (no checks)."""
+        """Linear index of *cell* given in coordinates (x, y[, z]) (no checks).
+
+        Parameters
+        ----------
+        cell : Sequence[int]
+            Cell in coordinates (x, y[, z]).
+
+        Returns
+        -------
+        int
+            The linear index.
+        """
         return int(np.ravel_multi_index(tuple(int(c) for c in cell[::-1]), self.shape))
 
     def cell(self, index: int) -> tuple[int, ...]:
-        """Coordinates (x, y[, z]) of the linear *index*."""
+        """Coordinates (x, y[, z]) of the linear *index*.
+
+        Parameters
+        ----------
+        index : int
+            Linear cell index.
+
+        Returns
+        -------
+        tuple[int, ...]
+            Coordinates (x, y[, z]).
+        """
         return tuple(int(v) for v in np.unravel_index(int(index), self.shape)[::-1])
 
     def cells(self, indices: Sequence[int] | np.ndarray) -> list[tuple[int, ...]]:
-        """Coordinates of many linear indices."""
+        """Coordinates of many linear indices.
+
+        Parameters
+        ----------
+        indices : Sequence[int] | np.ndarray
+            Linear cell indices.
+
+        Returns
+        -------
+        list[tuple[int, ...]]
+            Coordinates, one tuple per index.
+        """
         idx = np.asarray(indices, dtype=np.int64)
         if idx.size == 0:
             return []
@@ -169,7 +233,18 @@ class GridMap:
         return [tuple(row) for row in coords.tolist()]
 
     def indices(self, cells: Sequence[Sequence[int]]) -> np.ndarray:
-        """Linear indices (int64 array) of many cells given in coordinates."""
+        """Linear indices (int64 array) of many cells given in coordinates.
+
+        Parameters
+        ----------
+        cells : Sequence[Sequence[int]]
+            Cells in coordinates (x, y[, z]).
+
+        Returns
+        -------
+        np.ndarray
+            Linear indices.
+        """
         if len(cells) == 0:
             return np.zeros(0, dtype=np.int64)
         arr = np.asarray(cells, dtype=np.int64)
@@ -178,15 +253,50 @@ class GridMap:
         ).astype(np.int64)
 
     def inside(self, cell: Sequence[int]) -> bool:
-        """Whether *cell* lies inside the map."""
+        """Whether *cell* lies inside the map.
+
+        Parameters
+        ----------
+        cell : Sequence[int]
+            Cell in coordinates (x, y[, z]).
+
+        Returns
+        -------
+        bool
+            True inside the map.
+        """
         return len(cell) == self.ndim and all(0 <= int(c) < n for c, n in zip(cell, self.size))
 
     def is_free(self, cell: Sequence[int]) -> bool:
-        """Whether *cell* is inside the map and not blocked."""
+        """Whether *cell* is inside the map and not blocked.
+
+        Parameters
+        ----------
+        cell : Sequence[int]
+            Cell in coordinates (x, y[, z]).
+
+        Returns
+        -------
+        bool
+            True for a free cell inside the map.
+        """
         return self.inside(cell) and not bool(self.blocked[tuple(int(c) for c in cell[::-1])])
 
     def validate_cell(self, cell: Sequence[int], what: str = "cell") -> tuple[int, ...]:
-        """Return *cell* as an int tuple or raise :class:`MapError` (wrong dimension, outside, blocked)."""
+        """Return *cell* as an int tuple or raise :class:`MapError` (wrong dimension, outside, blocked).
+
+        Parameters
+        ----------
+        cell : Sequence[int]
+            Cell in coordinates (x, y[, z]).
+        what : str
+            Name of the cell in the error message.
+
+        Returns
+        -------
+        tuple[int, ...]
+            The cell as a tuple of ints.
+        """
         try:
             out = tuple(int(c) for c in cell)
         except (TypeError, ValueError):
@@ -206,7 +316,20 @@ class GridMap:
 
     # --------------------------------------------------------------- relations
     def step_length(self, a: Sequence[int], b: Sequence[int]) -> float | None:
-        """Cost of the single move a -> b, or ``None`` if it is not an allowed move."""
+        """Cost of the single move a -> b, or ``None`` if it is not an allowed move.
+
+        Parameters
+        ----------
+        a : Sequence[int]
+            From cell.
+        b : Sequence[int]
+            To cell.
+
+        Returns
+        -------
+        float | None
+            The step length (1, √2, √3) or None.
+        """
         if not (self.is_free(a) and self.inside(b)):
             return None
         ia, ib = self.index(a), self.index(b)
@@ -214,7 +337,18 @@ class GridMap:
         return float(self.step_cost[hits[0]]) if hits.size else None
 
     def path_length(self, path: Sequence[Sequence[int]]) -> float:
-        """Sum of the step lengths of a cell path; :class:`MapError` if a step is not allowed."""
+        """Sum of the step lengths of a cell path; :class:`MapError` if a step is not allowed.
+
+        Parameters
+        ----------
+        path : Sequence[Sequence[int]]
+            Cells in coordinates.
+
+        Returns
+        -------
+        float
+            Total length.
+        """
         total = 0.0
         for a, b in zip(path[:-1], path[1:]):
             step = self.step_length(a, b)
@@ -224,13 +358,37 @@ class GridMap:
         return total
 
     def is_valid_path(self, path: Sequence[Sequence[int]]) -> bool:
-        """Whether every step of *path* is an allowed move between free cells."""
+        """Whether every step of *path* is an allowed move between free cells.
+
+        Parameters
+        ----------
+        path : Sequence[Sequence[int]]
+            Cells in coordinates.
+
+        Returns
+        -------
+        bool
+            Whether the path is legal.
+        """
         if len(path) == 0 or not self.is_free(path[0]):
             return False
         return all(self.step_length(a, b) is not None for a, b in zip(path[:-1], path[1:]))
 
     def with_blocked(self, extra: np.ndarray | Sequence[Sequence[int]], name: str | None = None) -> GridMap:
-        """A copy with additional blocked cells (a boolean mask of the same shape, or cells)."""
+        """A copy with additional blocked cells (a boolean mask of the same shape, or cells).
+
+        Parameters
+        ----------
+        extra : np.ndarray | Sequence[Sequence[int]]
+            Boolean mask of the grid's shape, or cells to block.
+        name : str | None
+            Name of the new map (default: this map's).
+
+        Returns
+        -------
+        GridMap
+            The new map.
+        """
         arr = np.array(self.blocked, copy=True)
         if isinstance(extra, np.ndarray) and extra.dtype == bool and extra.shape == arr.shape:
             arr |= extra
@@ -244,6 +402,18 @@ class GridMap:
 
         A cell becomes blocked when its centre is within ``radius`` (same unit as
         *cell_size*) of the centre of a blocked cell.  ``radius <= 0`` returns a copy.
+
+        Parameters
+        ----------
+        radius : float
+            Robot radius (unit of *cell_size*).
+        cell_size : float
+            Edge length of a cell.
+
+        Returns
+        -------
+        GridMap
+            The inflated map.
         """
         from scipy import ndimage
 
@@ -257,8 +427,14 @@ class GridMap:
         dist = ndimage.distance_transform_edt(~self.blocked) * cell_size
         return GridMap(dist <= radius + 1e-12, name=f"{self.name} (inflated r={radius:g})")
 
-    def adjacency(self):
-        """The move graph as a ``scipy.sparse.csr_matrix`` of step costs (n_cells × n_cells)."""
+    def adjacency(self) -> Any:
+        """The move graph as a ``scipy.sparse.csr_matrix`` of step costs (n_cells × n_cells).
+
+        Returns
+        -------
+        scipy.sparse.csr_matrix
+            Sparse matrix of step costs.
+        """
         from scipy import sparse
 
         rows, ks = np.nonzero(self.neighbours >= 0)
@@ -274,7 +450,9 @@ def _fmt(cell: Sequence[int]) -> str:
     return "(" + ",".join(str(int(c)) for c in cell) + ")"
 
 
-def grid_map(blocked, name: str = "grid", inflate: float = 0.0, cell_size: float = 1.0) -> GridMap:
+def grid_map(
+    blocked: npt.ArrayLike, name: str = "grid", inflate: float = 0.0, cell_size: float = 1.0
+) -> GridMap:
     """Build a :class:`GridMap` from an array (nonzero/True = blocked).
 
     Parameters
@@ -287,6 +465,11 @@ def grid_map(blocked, name: str = "grid", inflate: float = 0.0, cell_size: float
         Robot radius to grow the obstacles by (same unit as *cell_size*); 0 = none.
     cell_size : float
         Edge length of a cell, for the inflation radius.
+
+    Returns
+    -------
+    GridMap
+        The map.
     """
     arr = np.asarray(blocked)
     if arr.size == 0:

@@ -86,6 +86,18 @@ def parse_text_grid(text: str, where: str = "text grid") -> np.ndarray:
 
     Trailing whitespace on a line and blank lines at the end are ignored; blank lines
     inside the grid make it ragged.
+
+    Parameters
+    ----------
+    text : str
+        File contents.
+    where : str
+        Source name for error messages.
+
+    Returns
+    -------
+    np.ndarray
+        Boolean obstacle array.
     """
     lines = text.splitlines()
     while lines and not lines[-1].strip():
@@ -95,7 +107,20 @@ def parse_text_grid(text: str, where: str = "text grid") -> np.ndarray:
 
 
 def parse_movingai_map(text: str, where: str = "Moving AI map") -> np.ndarray:
-    """Boolean obstacle array from Moving AI ``.map`` content (header checked)."""
+    """Boolean obstacle array from Moving AI ``.map`` content (header checked).
+
+    Parameters
+    ----------
+    text : str
+        File contents.
+    where : str
+        Source name for error messages.
+
+    Returns
+    -------
+    np.ndarray
+        Boolean obstacle array.
+    """
     lines = text.splitlines()
     header: dict[str, str] = {}
     body_start = None
@@ -137,19 +162,52 @@ def parse_movingai_map(text: str, where: str = "Moving AI map") -> np.ndarray:
 
 
 def read_movingai_map(path: str | os.PathLike[str]) -> GridMap:
-    """Read a Moving AI ``.map`` file."""
+    """Read a Moving AI ``.map`` file.
+
+    Parameters
+    ----------
+    path : str | os.PathLike[str]
+        Moving AI ``.map`` file.
+
+    Returns
+    -------
+    GridMap
+        The map.
+    """
     p = Path(path)
     return GridMap(parse_movingai_map(_read_text(p), where=str(p)), name=p.name)
 
 
 def read_text_grid(path: str | os.PathLike[str]) -> GridMap:
-    """Read a text grid file (``.`` free, ``#``/``@`` blocked)."""
+    """Read a text grid file (``.`` free, ``#``/``@`` blocked).
+
+    Parameters
+    ----------
+    path : str | os.PathLike[str]
+        Text grid file.
+
+    Returns
+    -------
+    GridMap
+        The map.
+    """
     p = Path(path)
     return GridMap(parse_text_grid(_read_text(p), where=str(p)), name=p.name)
 
 
 def read_npy_map(path: str | os.PathLike[str]) -> GridMap:
-    """Read a ``.npy`` occupancy array (2-D or 3-D, nonzero = blocked)."""
+    """Read a ``.npy`` occupancy array (2-D or 3-D, nonzero = blocked).
+
+    Parameters
+    ----------
+    path : str | os.PathLike[str]
+        ``.npy`` array file (2-D or 3-D).
+
+    Returns
+    -------
+    GridMap
+        The map.
+    """
     p = Path(path)
     try:
         arr = np.load(p, allow_pickle=False)
@@ -161,7 +219,20 @@ def read_npy_map(path: str | os.PathLike[str]) -> GridMap:
 
 
 def read_image_map(path: str | os.PathLike[str], threshold: int = 128) -> GridMap:
-    """Read an image (PNG, ...) as a map: grey level below *threshold* = blocked."""
+    """Read an image (PNG, ...) as a map: grey level below *threshold* = blocked.
+
+    Parameters
+    ----------
+    path : str | os.PathLike[str]
+        PNG image file.
+    threshold : int
+        Grey level below which a pixel is an obstacle.
+
+    Returns
+    -------
+    GridMap
+        The map.
+    """
     from PIL import Image, UnidentifiedImageError
 
     p = Path(path)
@@ -181,6 +252,16 @@ def load_map(path: str | os.PathLike[str]) -> GridMap:
     ``.npy`` -> :func:`read_npy_map`; ``.png/.bmp/.gif/.jpg`` -> :func:`read_image_map`;
     ``.map`` or a file starting with ``type`` -> :func:`read_movingai_map`; anything else
     -> :func:`read_text_grid`.
+
+    Parameters
+    ----------
+    path : str | os.PathLike[str]
+        Map file (format from the extension).
+
+    Returns
+    -------
+    GridMap
+        The map.
     """
     p = Path(path)
     if not p.exists():
@@ -199,13 +280,35 @@ def load_map(path: str | os.PathLike[str]) -> GridMap:
 
 
 def format_text_grid(grid: GridMap) -> str:
-    """Text-grid form of a 2-D map (``.`` free, ``#`` blocked)."""
+    """Text-grid form of a 2-D map (``.`` free, ``#`` blocked).
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+
+    Returns
+    -------
+    str
+        The text.
+    """
     _require_2d(grid, "text grid")
     return "\n".join("".join("#" if b else "." for b in row) for row in grid.blocked) + "\n"
 
 
 def format_movingai_map(grid: GridMap) -> str:
-    """Moving AI ``.map`` form of a 2-D map (``.`` free, ``@`` blocked)."""
+    """Moving AI ``.map`` form of a 2-D map (``.`` free, ``@`` blocked).
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+
+    Returns
+    -------
+    str
+        The text.
+    """
     _require_2d(grid, "Moving AI map")
     h, w = grid.shape
     body = "\n".join("".join("@" if b else "." for b in row) for row in grid.blocked)
@@ -218,7 +321,20 @@ def _require_2d(grid: GridMap, fmt: str) -> None:
 
 
 def save_map(grid: GridMap, path: str | os.PathLike[str]) -> Path:
-    """Write *grid* (atomically); format from the suffix: ``.map``, ``.npy``, ``.png``, else text."""
+    """Write *grid* (atomically); format from the suffix: ``.map``, ``.npy``, ``.png``, else text.
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+    path : str | os.PathLike[str]
+        Output file (format from the extension).
+
+    Returns
+    -------
+    Path
+        The written path.
+    """
     p = Path(path)
     suffix = p.suffix.lower()
     if suffix == ".npy":
@@ -260,7 +376,18 @@ class ScenarioProblem:
 
 
 def read_scenario(path: str | os.PathLike[str]) -> list[ScenarioProblem]:
-    """Read a Moving AI scenario file (``version 1``; fields tab- or space-separated)."""
+    """Read a Moving AI scenario file (``version 1``; fields tab- or space-separated).
+
+    Parameters
+    ----------
+    path : str | os.PathLike[str]
+        Moving AI ``.scen`` file.
+
+    Returns
+    -------
+    list[ScenarioProblem]
+        One problem per scenario line.
+    """
     p = Path(path)
     if not p.exists():
         raise MapError(f"scenario file not found: {p}")

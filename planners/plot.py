@@ -5,13 +5,16 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from dmeda_ctrl.io import atomic_path
 
 from .grid import GridMap
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["plot_paths", "save_figure"]
 
@@ -28,7 +31,7 @@ def plot_paths(
     goal: Sequence[int] | None = None,
     title: str | None = None,
     smoothed: bool = False,
-):
+) -> Figure:
     """Map with paths drawn on top.
 
     Parameters
@@ -87,8 +90,21 @@ def plot_paths(
     return fig
 
 
-def save_figure(fig, path: str | os.PathLike[str]) -> Path:
-    """Save a Figure atomically (format from the suffix)."""
+def save_figure(fig: Figure, path: str | os.PathLike[str]) -> Path:
+    """Save a Figure atomically (format from the suffix).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        Matplotlib figure.
+    path : str | os.PathLike[str]
+        PNG/SVG/PDF file.
+
+    Returns
+    -------
+    Path
+        The written path.
+    """
     p = Path(path)
     with atomic_path(p) as tmp:
         fig.savefig(tmp, format=p.suffix.lstrip(".") or "png")

@@ -31,7 +31,18 @@ __all__ = [
 
 
 def direction_lookup(grid: GridMap) -> np.ndarray:
-    """Map the code ``Σ (d_i + 1)·3^i`` of a unit step d (coordinate order) to its direction slot."""
+    """Map the code ``Σ (d_i + 1)·3^i`` of a unit step d (coordinate order) to its direction slot.
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+
+    Returns
+    -------
+    np.ndarray
+        ``(3**ndim,)`` array: code -> slot (-1 for the zero step).
+    """
     lookup = np.full(3**grid.ndim, -1, dtype=np.int64)
     for k, d in enumerate(grid.dirs):
         code = sum((int(v) + 1) * 3**i for i, v in enumerate(d))
@@ -145,6 +156,16 @@ def remove_loops(path: Sequence[int] | np.ndarray) -> np.ndarray:
 
     For each cell, the part of the path between its first and last occurrence is removed,
     so the result visits no cell twice and stays a chain of the original moves.
+
+    Parameters
+    ----------
+    path : Sequence[int] | np.ndarray
+        Linear-index cell path.
+
+    Returns
+    -------
+    np.ndarray
+        The loop-free path.
     """
     arr = np.asarray(path, dtype=np.int64)
     last = {int(c): i for i, c in enumerate(arr)}
@@ -158,7 +179,20 @@ def remove_loops(path: Sequence[int] | np.ndarray) -> np.ndarray:
 
 
 def path_length_indices(grid: GridMap, path: Sequence[int] | np.ndarray) -> float:
-    """Sum of the Euclidean step lengths of a linear-index path (steps assumed legal)."""
+    """Sum of the Euclidean step lengths of a linear-index path (steps assumed legal).
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+    path : Sequence[int] | np.ndarray
+        Linear-index cell path.
+
+    Returns
+    -------
+    float
+        Total Euclidean length of the steps.
+    """
     arr = np.asarray(path, dtype=np.int64)
     if arr.size < 2:
         return 0.0
@@ -168,7 +202,22 @@ def path_length_indices(grid: GridMap, path: Sequence[int] | np.ndarray) -> floa
 
 
 def line_of_sight(grid: GridMap, a: Sequence[int], b: Sequence[int]) -> bool:
-    """Whether the rasterised segment between cells *a* and *b* is a legal chain of moves."""
+    """Whether the rasterised segment between cells *a* and *b* is a legal chain of moves.
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+    a : Sequence[int]
+        First cell (x, y[, z]).
+    b : Sequence[int]
+        Second cell (x, y[, z]).
+
+    Returns
+    -------
+    bool
+        True when the segment is visible.
+    """
     if not (grid.is_free(a) and grid.is_free(b)):
         return False
     w, h, nd = _dims(grid)
@@ -193,6 +242,20 @@ def shortcut(grid: GridMap, path: Sequence[int] | np.ndarray, lookahead: int = 1
 
     From the current waypoint the scan moves forward along the path and keeps the farthest
     visible cell, giving up after *lookahead* consecutive invisible cells.
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+    path : Sequence[int] | np.ndarray
+        Linear-index cell path.
+    lookahead : int
+        Invisible cells tolerated before the scan stops.
+
+    Returns
+    -------
+    np.ndarray
+        Linear indices of the kept waypoints.
     """
     arr = np.asarray(path, dtype=np.int64)
     if arr.size <= 2:
@@ -202,7 +265,20 @@ def shortcut(grid: GridMap, path: Sequence[int] | np.ndarray, lookahead: int = 1
 
 
 def rasterize(grid: GridMap, waypoints: Sequence[int] | np.ndarray) -> np.ndarray | None:
-    """Cell path (linear indices) through *waypoints* along rasterised segments; ``None`` if blocked."""
+    """Cell path (linear indices) through *waypoints* along rasterised segments; ``None`` if blocked.
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+    waypoints : Sequence[int] | np.ndarray
+        Linear indices of the waypoints.
+
+    Returns
+    -------
+    np.ndarray | None
+        The cell path, or None if a segment is blocked.
+    """
     way = np.asarray(waypoints, dtype=np.int64)
     if way.size == 0:
         return None
@@ -214,5 +290,16 @@ def rasterize(grid: GridMap, waypoints: Sequence[int] | np.ndarray) -> np.ndarra
 
 
 def euclidean_length(cells: Sequence[Sequence[float]]) -> float:
-    """Polyline length of a sequence of points."""
+    """Polyline length of a sequence of points.
+
+    Parameters
+    ----------
+    cells : Sequence[Sequence[float]]
+        Points.
+
+    Returns
+    -------
+    float
+        The length.
+    """
     return float(sum(math.dist(a, b) for a, b in zip(cells[:-1], cells[1:])))

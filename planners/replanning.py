@@ -67,7 +67,13 @@ class ReplanningResult:
     obstacles: list = field(default_factory=list, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready summary (without the obstacle trace)."""
+        """JSON-ready summary (without the obstacle trace).
+
+        Returns
+        -------
+        dict[str, Any]
+            JSON-ready mapping.
+        """
         return {
             "success": self.success,
             "replans": self.replans,
@@ -82,7 +88,20 @@ class ReplanningResult:
 
 
 def step_cells(a: Sequence[int], b: Sequence[int]) -> list[tuple[int, ...]]:
-    """Cells that must be free for the move a -> b: b and every side cell of a diagonal move."""
+    """Cells that must be free for the move a -> b: b and every side cell of a diagonal move.
+
+    Parameters
+    ----------
+    a : Sequence[int]
+        From cell.
+    b : Sequence[int]
+        To cell.
+
+    Returns
+    -------
+    list[tuple[int, ...]]
+        The cells.
+    """
     d = [int(q) - int(p) for p, q in zip(a, b)]
     nz = [i for i, v in enumerate(d) if v]
     out = [tuple(int(v) for v in b)]

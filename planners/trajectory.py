@@ -164,6 +164,11 @@ def trajectory_from_path(
         Position of the centre of cell (0, 0) in metres.
     meta : dict, optional
         Extra entries for the ``meta`` field.
+
+    Returns
+    -------
+    TrajectoryResult
+        Spline, samples, duration and collision check.
     """
     for name, value in (
         ("cell_size", cell_size),

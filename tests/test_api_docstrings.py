@@ -26,7 +26,6 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.bench.exp_planning",
         "dmeda_ctrl.bench.experiments",
         "dmeda_ctrl.bench.figures",
-        "dmeda_ctrl.bench.planning",
         "dmeda_ctrl.cli",
         "dmeda_ctrl.commands",
         "dmeda_ctrl.commands.bench",
@@ -35,7 +34,6 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.config",
         "dmeda_ctrl.demo.fmu",
         "dmeda_ctrl.demo.pipeline",
-        "dmeda_ctrl.demo.plan",
         "dmeda_ctrl.errors",
         "dmeda_ctrl.fmu.adapter",
         "dmeda_ctrl.fmu.benchmark",
@@ -53,17 +51,6 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.optim.problems",
         "dmeda_ctrl.optim.pso",
         "dmeda_ctrl.options",
-        "dmeda_ctrl.planners.antwalk",
-        "dmeda_ctrl.planners.astar",
-        "dmeda_ctrl.planners.base",
-        "dmeda_ctrl.planners.benchmark",
-        "dmeda_ctrl.planners.grid",
-        "dmeda_ctrl.planners.mapio",
-        "dmeda_ctrl.planners.mmas",
-        "dmeda_ctrl.planners.plot",
-        "dmeda_ctrl.planners.postprocess",
-        "dmeda_ctrl.planners.replanning",
-        "dmeda_ctrl.planners.trajectory",
     }
 )
 

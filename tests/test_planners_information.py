@@ -162,9 +162,8 @@ def test_window_local_search_is_exact_on_an_open_segment():
 
 @pytest.mark.parametrize("seed", range(4))
 def test_window_local_search_keeps_legal_paths_and_reads_only_the_corridor(seed):
-    from dmeda_ctrl.planners.localsearch import LocalSearch
-
     from dmeda_ctrl.planners.benchmark import random_connected_grid
+    from dmeda_ctrl.planners.localsearch import LocalSearch
 
     rng = np.random.default_rng(seed)
     grid, _ = random_connected_grid((30, 30), 0.25, rng)
@@ -221,7 +220,7 @@ def test_bench_tables_spend_equal_walks(tmp_path, monkeypatch):
     curves = res.tables[1].rows
     assert {r["walks"] for r in curves} >= {6, 10, 18}
     assert (tmp_path / "fig8_convergence.png").is_file()
-    _, _, raw, _ = exp_paths.table2_planning(ctx)
+    _, _, raw, _ = exp_paths.table2_planning(BenchContext(out=tmp_path, quick=True, runs=1, seed=0))
     budgets = [
         (r["walks_min"], r["walks_max"])
         for r in raw

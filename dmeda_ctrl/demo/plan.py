@@ -1,8 +1,10 @@
 """The planning stage of ``dmeda demo``: plan with DE-MMACO, write the figure, the plan and the reference.
 
 Register as ``"dmeda_ctrl.demo.plan:plan_stage"``.  The stage draws a seeded
-20×20 map with 20 % obstacles (start (0, 0) and goal (19, 19) connected), plans with
-DE-MMACO (``field`` heuristic), compares with A*, and writes
+20×20 map with 20 % obstacles (start (0, 0) and goal (19, 19) connected), plans with the
+default DE-MMACO — ``detour`` heuristic (the goal's position only) and the bounded-window
+local search, no whole-map search — shows it beside A* (the optimum) with the honest length
+ratio and both planning times, and writes
 
 * ``map_paths.png`` — map, DE-MMACO and A* paths, shortcut waypoints;
 * ``plan.json`` — both results and the map (as a text grid);
@@ -31,13 +33,26 @@ CELL_SIZE = 0.5
 
 
 def plan_stage(ctx: DemoContext) -> dict[str, Any]:
-    """Run the planning stage in ``ctx.out`` (see the module docstring); returns its summary."""
+    """Run the planning stage in ``ctx.out`` (see the module docstring).
+
+    Parameters
+    ----------
+    ctx : DemoContext
+        Output folder and the demo's random generator.
+
+    Returns
+    -------
+    dict
+        Files written, lengths, the ratio to A*, planning times (DE-MMACO and A*), the
+        heuristic and walks used, and the trajectory summary.
+    """
     size = 20
     grid, _ = random_connected_grid((size, size), 0.20, ctx.rng)
     problem = PlanningProblem(grid, (0, 0), (size - 1, size - 1))
     seed = int(ctx.rng.integers(0, 2**31 - 1))
     best = planner("de-mmaco").warm_up().solve(problem, seed=seed)
-    optimum = planner("astar").solve(problem)
+    optimum = planner("astar").warm_up().solve(problem)
+    ratio = best.length / optimum.length
     traj = trajectory_from_path(
         best.path,
         cell_size=CELL_SIZE,
@@ -55,10 +70,13 @@ def plan_stage(ctx: DemoContext) -> dict[str, Any]:
     )
     fig = plot_paths(
         grid,
-        {"DE-MMACO": best, "A*": optimum},
+        {
+            f"DE-MMACO ({best.heuristic} + window LS): {ratio:.3f}x A*, {best.time_ms:.0f} ms": best,
+            f"A* (optimum): {optimum.time_ms:.1f} ms": optimum,
+        },
         problem.start,
         problem.goal,
-        title="DE-MMACO vs A* (20x20, 20 % obstacles)",
+        title="default DE-MMACO (no whole-map search) vs A*, 20x20, 20 % obstacles",
         smoothed=True,
     )
     save_figure(fig, ctx.out / "map_paths.png")
@@ -78,8 +96,10 @@ def plan_stage(ctx: DemoContext) -> dict[str, Any]:
         "length": best.length,
         "astar_length": optimum.length,
         "smoothed_length": best.smoothed_length,
-        "length_ratio": best.length / optimum.length,
+        "length_ratio": ratio,
         "time_ms": best.time_ms,
+        "astar_time_ms": optimum.time_ms,
+        "walks": best.info.get("walks"),
         "heuristic": best.heuristic,
         "trajectory_duration_s": traj.duration,
         "trajectory_collision_free": traj.collision_free,
