@@ -406,6 +406,16 @@ class Colony:
         self._offer(best)
         return best
 
+    def best_or_empty(self) -> np.ndarray:
+        """The global-best path (linear indices), empty before the first success.
+
+        Returns
+        -------
+        numpy.ndarray of int64
+            The path.
+        """
+        return self.best_path if self.best_path is not None else np.zeros(0, dtype=np.int64)
+
     def record(self) -> None:
         """Append ``(walks, best length)`` to :attr:`trace` (the convergence curve per walk batch).
 

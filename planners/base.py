@@ -214,6 +214,7 @@ class Planner:
 
     name: str = "planner"
     Options: type = object
+    options: Any
     default_termination: Termination = Termination(max_iterations=100, stagnation=20)
 
     def __init__(
@@ -225,7 +226,7 @@ class Planner:
         if isinstance(options, self.Options) and not overrides:
             self.options = options
         else:
-            base = asdict(options) if isinstance(options, self.Options) else dict(options or {})
+            base = asdict(options) if isinstance(options, self.Options) else dict(options or {})  # type: ignore[call-overload]
             self.options = from_mapping(self.Options, base, where=f"{self.name} options", **overrides)
         if termination is None:
             termination = self.default_termination

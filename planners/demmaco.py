@@ -207,4 +207,6 @@ class DEMMACOPlanner(Planner):
         info: dict[str, Any] = colony_info(colony, walks)
         info["best_parameters"] = dict(zip(PARAMETER_NAMES, (float(v) for v in pop[best])))
         info["generations"] = gen
-        return RawPlan(colony.best_path, iterations=gen, history=history, pheromone=colony.tau, info=info)
+        return RawPlan(
+            colony.best_or_empty(), iterations=gen, history=history, pheromone=colony.tau, info=info
+        )

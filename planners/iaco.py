@@ -158,4 +158,6 @@ class IACOPlanner(Planner):
                 break
         info = colony_info(colony, walks)
         info.update(final_rho=rho, mean_rho=float(np.mean(rhos)) if rhos else math.nan)
-        return RawPlan(colony.best_path, iterations=it, history=history, pheromone=colony.tau, info=info)
+        return RawPlan(
+            colony.best_or_empty(), iterations=it, history=history, pheromone=colony.tau, info=info
+        )

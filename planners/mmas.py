@@ -111,7 +111,7 @@ class MMASOptions:
         check_window(self)
 
 
-def check_window(options: object) -> None:
+def check_window(options: Any) -> None:
     """Validate (and normalise) the local-search fields (``local_search``, ``ls_*``) of *options*.
 
     Parameters
@@ -138,7 +138,7 @@ def check_window(options: object) -> None:
 
 def new_colony(
     problem: PlanningProblem,
-    options: object,
+    options: Any,
     max_ants: int,
     rho: float,
     pheromone: np.ndarray | None,
@@ -218,7 +218,7 @@ def mmas_iteration(
             colony.improve(int(k))
         a = int(np.argmin(colony.lengths[:n_ants]))
     path, dirs, length = colony.ant(a)
-    if o.deposit == "global":
+    if o.deposit == "global" and colony.best_path is not None and colony.best_dirs is not None:
         path, dirs, length = colony.best_path, colony.best_dirs, colony.best_length
     colony.mmas_update(path, dirs, length, rho, o.q, o.tau_ratio)
     colony.record()
@@ -307,7 +307,9 @@ class MMASPlanner(Planner):
             if term.done(it, since, time.perf_counter() - t0, colony.walks, colony.best_length):
                 break
         info = colony_info(colony, walks)
-        return RawPlan(colony.best_path, iterations=it, history=history, pheromone=colony.tau, info=info)
+        return RawPlan(
+            colony.best_or_empty(), iterations=it, history=history, pheromone=colony.tau, info=info
+        )
 
 
 def colony_info(colony: Colony, history_walks: list[int]) -> dict[str, Any]:

@@ -227,7 +227,7 @@ def replan_dynamic(
     if not 0.0 <= stay_probability <= 1.0:
         raise ConfigError(f"stay_probability must be in [0, 1], got {stay_probability!r}")
     rng = make_rng(seed)
-    problem = PlanningProblem(grid, start, goal)
+    problem = PlanningProblem(grid, tuple(start), tuple(goal))
     start, goal = problem.start, problem.goal
     algo = planner(algorithm, dict(options or {}), termination=termination)
     if max_steps is None:

@@ -11,6 +11,7 @@ seed); "reproduced" needs the paper's direction at p < 0.05 and a mean differenc
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -374,7 +375,8 @@ def _table2_raw(groups: dict[str, list]) -> list[dict]:
 
 
 def _table2_rows(groups: dict[str, list]) -> tuple[list[dict], list[dict]]:
-    rows, timing = [], []
+    rows: list[dict] = []
+    timing: list[dict] = []
     for key, (g, metric, scale, unit) in _PLAN_ROWS.items():
         labels = list(groups[g][0]["results"])
         vals = {
@@ -384,7 +386,7 @@ def _table2_rows(groups: dict[str, list]) -> tuple[list[dict], list[dict]]:
             ]
             for p in labels
         }
-        paper = pv.TABLE2[key]["values"]
+        paper: Any = pv.TABLE2[key]["values"]
         paper_txt = " / ".join(
             f"{pv.TABLE2_COLUMNS[c]} {v[0]:g} ± {v[1]:g}{'*' if v[2] else ''}" for c, v in paper.items()
         )
@@ -457,7 +459,9 @@ def planning(ctx: BenchContext) -> ExperimentResult:
         + [Task(f"{_P}:throughput_run", dict(maps=2 if ctx.quick else 5, seed=seed))]
     )
     out = map_tasks(ctx.executor, tasks, "planning")
-    det, tim, notes = [], [], []
+    det: list[dict] = []
+    tim: list[dict] = []
+    notes: list[str] = []
     for o in out[:2] + out[5:6]:
         label = (
             "x".join(map(str, o["size"])) if isinstance(o.get("size"), list) else f"{o['size']}x{o['size']}"
