@@ -231,26 +231,30 @@ def walk_throughput(
     Returns
     -------
     dict
-        ``walks_per_s`` (median over maps), ``per_map`` and the mean cells per walk.
+        ``walks_per_s`` (wall clock) and ``walks_per_cpu_s`` (process CPU time), medians
+        over maps, ``per_map`` and the mean cells per walk.
     """
     from .antwalk import Colony
 
     rng = make_rng(seed)
-    rates, cells = [], []
+    rates, cpu_rates, cells = [], [], []
+    batches = max(1, int(walks) // 10)
     for _ in range(int(maps)):
         grid, _ = random_connected_grid((size, size), density, rng)
         colony = Colony(grid, 0, grid.n_cells - 1, heuristic, 0.1, 10, 1.0)
         colony.walk(10, 1.0, 3.0, 0.5, rng)  # compile / cache load
-        t0 = time.perf_counter()
-        for _ in range(max(1, int(walks) // 10)):
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(batches):
             colony.walk(10, 1.0, 3.0, 0.5, rng)
             cells.append(float(colony.lens[:10].mean()))
-        rates.append(10 * max(1, int(walks) // 10) / (time.perf_counter() - t0))
+        rates.append(10 * batches / (time.perf_counter() - t0))
+        cpu_rates.append(10 * batches / max(time.process_time() - c0, 1e-9))
     return {
         "size": size,
         "density": density,
         "heuristic": heuristic,
         "walks_per_s": statistics.median(rates),
+        "walks_per_cpu_s": statistics.median(cpu_rates),
         "per_map": rates,
         "mean_path_cells": statistics.fmean(cells),
     }
@@ -286,7 +290,7 @@ def run_scenarios(
     if grid.ndim != 2:
         raise MapError("Moving AI scenarios need a 2-D map")
     w, h = grid.size
-    ratios, times, cpus, solved, unreachable, results = [], [], [], 0, 0, []
+    ratios, times, cpus, walks, solved, unreachable, results = [], [], [], [], 0, 0, []
     for k, p in enumerate(problems):
         if (p.width, p.height) != (w, h):
             raise MapError(
@@ -301,6 +305,7 @@ def run_scenarios(
         res = algo.solve(PlanningProblem(grid, p.start, p.goal), seed=seed + k)
         times.append(res.time_ms)
         cpus.append(res.cpu_ms)
+        walks.append(int(res.info.get("walks", 0)))
         if p.unreachable:
             unreachable += 1
             ok = not res.found
@@ -334,6 +339,8 @@ def run_scenarios(
         "median_time_ms": statistics.median(times) if times else math.nan,
         "mean_time_ms": statistics.fmean(times) if times else math.nan,
         "median_cpu_ms": statistics.median(cpus) if cpus else math.nan,
+        "walks_min": min(walks) if walks else None,
+        "walks_max": max(walks) if walks else None,
         "results": results,
     }
 

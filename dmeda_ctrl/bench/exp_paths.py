@@ -484,10 +484,12 @@ def planning(ctx: BenchContext) -> ExperimentResult:
             "suite": "random 50x50",
             "configuration": f"ant walk alone ({thr['heuristic']})",
             "walks_per_s": thr["walks_per_s"],
+            "walks_per_cpu_s": thr["walks_per_cpu_s"],
         }
     )
     notes.append(
-        f"Compiled ant walk throughput on 50×50 (25 %): {fmt(thr['walks_per_s'])} walks/s "
+        f"Compiled ant walk throughput on 50×50 (25 %): {fmt(thr['walks_per_s'])} walks/s wall clock, "
+        f"{fmt(thr['walks_per_cpu_s'])} walks per CPU second "
         f"(median over {len(thr['per_map'])} maps, {fmt(thr['mean_path_cells'])} cells per walk incl. backtracking)."
     )
     notes.append(
@@ -509,6 +511,10 @@ def planning(ctx: BenchContext) -> ExperimentResult:
     )
 
 
+def _dp4(value: float | None) -> str | None:
+    return None if value is None or not math.isfinite(value) else f"{value:.4f}"
+
+
 def _suite_rows(suite: str, results: dict[str, dict], det: list, tim: list) -> None:
     for name, v in results.items():
         det.append(
@@ -518,6 +524,8 @@ def _suite_rows(suite: str, results: dict[str, dict], det: list, tim: list) -> N
                 "success_rate": v.get("success_rate"),
                 "mean_length_ratio": v.get("mean_length_ratio"),
                 "max_length_ratio": v.get("max_length_ratio"),
+                "mean_ratio_4dp": _dp4(v.get("mean_length_ratio")),
+                "max_ratio_4dp": _dp4(v.get("max_length_ratio")),
                 "walks_min": v.get("walks_min"),
                 "walks_max": v.get("walks_max"),
             }
