@@ -134,6 +134,28 @@ def heuristic_log_eta(
 
 
 @njit(cache=True)
+def _choose(expo, emax, best, q0):
+    """Transition rule: arg-max with probability q0, else roulette over exp(expo − emax)."""
+    if q0 > 0.0 and np.random.random() < q0:
+        return best
+    total = 0.0
+    for k in range(expo.shape[0]):
+        if expo[k] > -np.inf:
+            expo[k] = math.exp(expo[k] - emax)
+            total += expo[k]
+        else:
+            expo[k] = 0.0
+    r = np.random.random() * total
+    acc = 0.0
+    for k in range(expo.shape[0]):
+        if expo[k] > 0.0:
+            acc += expo[k]
+            if r < acc:
+                return k
+    return best
+
+
+@njit(cache=True)
 def walk_ants(
     nbr,
     cost,
@@ -192,25 +214,7 @@ def walk_ants(
                     break
                 cur = paths[a, top]
                 continue
-            if q0 > 0.0 and np.random.random() < q0:
-                choice = best
-            else:
-                total = 0.0
-                for k in range(n_dirs):
-                    if expo[k] > -np.inf:
-                        expo[k] = math.exp(expo[k] - emax)
-                        total += expo[k]
-                    else:
-                        expo[k] = 0.0
-                r = np.random.random() * total
-                choice = best
-                acc = 0.0
-                for k in range(n_dirs):
-                    if expo[k] > 0.0:
-                        acc += expo[k]
-                        if r < acc:
-                            choice = k
-                            break
+            choice = _choose(expo, emax, best, q0)
             nxt = nbr[cur, choice]
             dirs[a, top] = choice
             top += 1

@@ -260,6 +260,18 @@ def walk_throughput(
     }
 
 
+def _check_scenario(grid: GridMap, p: Any, where: str) -> None:
+    """MapError when a scenario line does not fit the map (size, start/goal free)."""
+    w, h = grid.size
+    if (p.width, p.height) != (w, h):
+        raise MapError(f"{where}, line {p.line}: scenario map is {p.width}x{p.height} but the map is {w}x{h}")
+    for name, cell in (("start", p.start), ("goal", p.goal)):
+        if not grid.is_free(cell):
+            raise MapError(
+                f"{where}, line {p.line}: {name} ({cell[0]},{cell[1]}) is outside the map or inside an obstacle"
+            )
+
+
 def run_scenarios(
     grid: GridMap, problems: Sequence, algo: Planner, seed: int = 0, where: str = "scenario"
 ) -> dict[str, Any]:
@@ -289,19 +301,9 @@ def run_scenarios(
     """
     if grid.ndim != 2:
         raise MapError("Moving AI scenarios need a 2-D map")
-    w, h = grid.size
     ratios, times, cpus, walks, solved, unreachable, results = [], [], [], [], 0, 0, []
     for k, p in enumerate(problems):
-        if (p.width, p.height) != (w, h):
-            raise MapError(
-                f"{where}, line {p.line}: scenario map is {p.width}x{p.height} but the map is {w}x{h}"
-            )
-        for name, cell in (("start", p.start), ("goal", p.goal)):
-            if not grid.is_free(cell):
-                raise MapError(
-                    f"{where}, line {p.line}: {name} ({cell[0]},{cell[1]}) is outside the map "
-                    "or inside an obstacle"
-                )
+        _check_scenario(grid, p, where)
         res = algo.solve(PlanningProblem(grid, p.start, p.goal), seed=seed + k)
         times.append(res.time_ms)
         cpus.append(res.cpu_ms)

@@ -185,92 +185,92 @@ def _splice(pbuf, m, i, j, dst, parent, qbuf, where, wst, lst):
 
 
 @njit(cache=True)
-def _improve(
-    nbr,
-    cost,
-    w,
-    h,
-    d,
-    ndim,
-    pbuf,
-    m,
-    window,
-    radius,
-    max_passes,
-    bufs_i,
-    bufs_f,
-    keys,
-    nodes,
-    qbuf,
-    state,
-    reads,
+def _replan_window(
+    nbr, cost, w, h, d, ndim, pbuf, m, i, j, radius, bufs_i, g, keys, nodes, qbuf, state, reads
 ):
-    """Window passes over pbuf[:m] (in place); returns the new length in cells."""
-    allowed, gst, parent, closed, where, wst = (
+    """Re-plan pbuf[i..j] inside its corridor and the zone; returns (new m, whether it changed)."""
+    allowed, gst, parent, closed, where, wst, zone, chg = (
         bufs_i[0],
         bufs_i[1],
         bufs_i[2],
         bufs_i[3],
         bufs_i[4],
         bufs_i[5],
+        bufs_i[6],
+        bufs_i[7],
     )
-    zone = bufs_i[6]
-    g = bufs_f
+    old = 0.0
+    for s in range(i, j):
+        old += _step_cost(pbuf[s], pbuf[s + 1], w, h, ndim)
+    state[0] += 1
+    _mark_corridor(pbuf, i, j, w, h, d, ndim, radius, allowed, state[0])
+    state[1] += 1
+    src, dst = pbuf[i], pbuf[j]
+    new = _corridor_astar(
+        nbr, cost, w, h, ndim, src, dst, allowed, state[0], zone, state[3], g, gst, parent, closed, state[1],
+        keys, nodes, reads,
+    )  # fmt: skip
+    if new >= old - 1e-9:
+        return m, False
+    state[2] += 1
+    c = dst
+    while c >= 0:
+        chg[c] = state[4]
+        c = parent[c]
+    return _splice(pbuf, m, i, j, dst, parent, qbuf, where, wst, state[2]), True
+
+
+@njit(cache=True)
+def _dirty(pbuf, i, j, chg, pass_id):
+    """Whether pbuf[i..j] holds a cell changed by pass *pass_id*."""
+    for s in range(i, j + 1):  # noqa: SIM110 (numba: no generator expressions)
+        if chg[pbuf[s]] == pass_id:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _improve(
+    nbr, cost, w, h, d, ndim, pbuf, m, window, radius, max_passes, bufs_i, g, keys, nodes, qbuf, state, reads
+):
+    """Window passes over pbuf[:m] (in place); returns the new length in cells.
+
+    The zone (stamp state[3] in bufs_i[6]) holds the cells within *radius* of the input
+    path; re-planned segments never leave it, so every read stays within *radius* of a
+    cell of the path the caller gave.  A later pass re-plans only windows holding a cell
+    changed by the previous pass (stamps state[4] in bufs_i[7]).
+    """
     stride = max(1, (window + 1) // 2)
-    # the zone: cells within *radius* of the input path; re-planned segments never leave it,
-    # so every read stays within *radius* of a cell of the path the caller gave
     state[3] += 1
-    _mark_corridor(pbuf, 0, m - 1, w, h, d, ndim, radius, zone, state[3])
-    chg = bufs_i[7]
+    _mark_corridor(pbuf, 0, m - 1, w, h, d, ndim, radius, bufs_i[6], state[3])
     for p in range(max_passes):
         changed = False
-        state[4] += 1  # this pass's id: cells of re-planned segments get it
+        state[4] += 1
         i = 0
         while i < m - 1:
             j = min(i + window, m - 1)
-            todo = j - i >= 2
-            if todo and p > 0:  # later passes: only windows that contain a cell changed last pass
-                todo = False
-                for s in range(i, j + 1):
-                    if chg[pbuf[s]] == state[4] - 1:
-                        todo = True
-                        break
-            if todo:
-                old = 0.0
-                for s in range(i, j):
-                    old += _step_cost(pbuf[s], pbuf[s + 1], w, h, ndim)
-                state[0] += 1
-                _mark_corridor(pbuf, i, j, w, h, d, ndim, radius, allowed, state[0])
-                state[1] += 1
-                new = _corridor_astar(
+            if j - i >= 2 and (p == 0 or _dirty(pbuf, i, j, bufs_i[7], state[4] - 1)):
+                m, hit = _replan_window(
                     nbr,
                     cost,
                     w,
                     h,
+                    d,
                     ndim,
-                    pbuf[i],
-                    pbuf[j],
-                    allowed,
-                    state[0],
-                    zone,
-                    state[3],
+                    pbuf,
+                    m,
+                    i,
+                    j,
+                    radius,
+                    bufs_i,
                     g,
-                    gst,
-                    parent,
-                    closed,
-                    state[1],
                     keys,
                     nodes,
+                    qbuf,
+                    state,
                     reads,
                 )
-                if new < old - 1e-9:
-                    state[2] += 1
-                    c = pbuf[j]
-                    while c >= 0:
-                        chg[c] = state[4]
-                        c = parent[c]
-                    m = _splice(pbuf, m, i, j, pbuf[j], parent, qbuf, where, wst, state[2])
-                    changed = True
+                changed = changed or hit
             if j >= m - 1:
                 break
             i += stride

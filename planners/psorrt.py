@@ -54,6 +54,32 @@ __all__ = ["PSORRTOptions", "PSORRTPlanner", "rrt_tree"]
 
 
 @njit(cache=True)
+def _nearest(xyz, count, tx, ty, tz):
+    """Index and squared distance of the tree node nearest to (tx, ty, tz)."""
+    best, bd = -1, np.inf
+    for i in range(count):
+        d = (xyz[i, 0] - tx) ** 2 + (xyz[i, 1] - ty) ** 2 + (xyz[i, 2] - tz) ** 2
+        if d < bd:
+            bd, best = d, i
+    return best, bd
+
+
+@njit(cache=True)
+def _closest_move(nbr, cur, in_tree, w, h, ndim, tx, ty, tz, bound, c):
+    """The legal, not-in-tree neighbour of *cur* closest to the target (closer than *bound*), or -1."""
+    nb_best, nd_best = -1, bound
+    for k in range(nbr.shape[1]):
+        nb = nbr[cur, k]
+        if nb < 0 or in_tree[nb]:
+            continue
+        _coords(nb, w, h, ndim, c)
+        d = (c[0] - tx) ** 2 + (c[1] - ty) ** 2 + (c[2] - tz) ** 2
+        if d < nd_best:
+            nd_best, nb_best = d, nb
+    return nb_best, nd_best
+
+
+@njit(cache=True)
 def rrt_tree(
     nbr,
     lookup,
@@ -93,7 +119,6 @@ def rrt_tree(
     in_tree[start] = 1
     count = 1
     n_moves = max(1, int(round(step)))
-    n_dirs = nbr.shape[1]
     for _ in range(max_samples):
         if np.random.random() < goal_bias:
             target = goal
@@ -101,23 +126,11 @@ def rrt_tree(
             target = free_cells[np.random.randint(free_cells.shape[0])]
         _coords(target, w, h, ndim, c)
         tx, ty, tz = c[0], c[1], c[2]
-        best, bd = -1, np.inf
-        for i in range(count):
-            d = (xyz[i, 0] - tx) ** 2 + (xyz[i, 1] - ty) ** 2 + (xyz[i, 2] - tz) ** 2
-            if d < bd:
-                bd, best = d, i
+        best, bd = _nearest(xyz, count, tx, ty, tz)
         node = best
         cur = nodes[best]
         for _m in range(n_moves):
-            nb_best, nd_best = -1, bd
-            for k in range(n_dirs):
-                nb = nbr[cur, k]
-                if nb < 0 or in_tree[nb]:
-                    continue
-                _coords(nb, w, h, ndim, c)
-                d = (c[0] - tx) ** 2 + (c[1] - ty) ** 2 + (c[2] - tz) ** 2
-                if d < nd_best:
-                    nd_best, nb_best = d, nb
+            nb_best, nd_best = _closest_move(nbr, cur, in_tree, w, h, ndim, tx, ty, tz, bd, c)
             if nb_best < 0 or count >= cap - seg.shape[0]:
                 break
             nodes[count] = nb_best

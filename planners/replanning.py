@@ -115,6 +115,16 @@ def _blocked(path: list, occupied: set) -> bool:
     return any(c in occupied for a, b in zip(path[:-1], path[1:]) for c in step_cells(a, b))
 
 
+def _initial_obstacles(
+    grid: GridMap, start: tuple[int, ...], goal: tuple[int, ...], n: int, rng: np.random.Generator
+) -> list:
+    """*n* distinct free cells, neither the start nor the goal (ConfigError if they do not fit)."""
+    free = [c for c in grid.cells(np.flatnonzero(~grid.blocked.ravel())) if c not in (start, goal)]
+    if len(free) < n:
+        raise ConfigError(f"{n} moving obstacles do not fit in {len(free)} free cells")
+    return [free[i] for i in rng.choice(len(free), size=n, replace=False)] if n else []
+
+
 def _move_obstacles(
     grid: GridMap,
     obstacles: list,
@@ -232,12 +242,7 @@ def replan_dynamic(
     algo = planner(algorithm, dict(options or {}), termination=termination)
     if max_steps is None:
         max_steps = int(4 * (octile_distance(start, goal) + 10))
-    free = [c for c in grid.cells(np.flatnonzero(~grid.blocked.ravel())) if c not in (start, goal)]
-    if len(free) < n_obstacles:
-        raise ConfigError(f"{n_obstacles} moving obstacles do not fit in {len(free)} free cells")
-    obstacles = (
-        [free[i] for i in rng.choice(len(free), size=n_obstacles, replace=False)] if n_obstacles else []
-    )
+    obstacles = _initial_obstacles(grid, start, goal, int(n_obstacles), rng)
 
     def plan(from_cell: tuple[int, ...], pheromone: np.ndarray | None) -> PlanResult:
         dyn = grid.with_blocked([o for o in obstacles if o != from_cell and o != goal]) if obstacles else grid

@@ -24,6 +24,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -131,6 +132,65 @@ def _collisions(spl, s_end: float, grid: GridMap, cell: float, origin: np.ndarra
     return s[bad]
 
 
+def _path_knots(
+    path: Sequence[Sequence[int]], waypoints: Sequence[Sequence[int]] | None, grid: GridMap | None
+) -> tuple[list[tuple[int, ...]], list[int]]:
+    """The path without repeated cells and the indices of its knots (waypoints + both ends)."""
+    cells = [tuple(int(c) for c in p) for p in path]
+    if any(len(c) != 2 for c in cells):
+        raise MapError("trajectories are generated for 2-D paths only")
+    dedup = [cells[0]] + [c for a, c in zip(cells[:-1], cells[1:]) if c != a]
+    if len(dedup) < 2:
+        raise PlanningError("a trajectory needs a path of at least two distinct cells")
+    pos_of = {c: i for i, c in enumerate(dedup)}
+    if waypoints is None:
+        if grid is not None:
+            from .postprocess import shortcut
+
+            waypoints = grid.cells(shortcut(grid, grid.indices(dedup)))
+        else:
+            waypoints = dedup
+    knots = sorted(
+        {pos_of[tuple(int(c) for c in w)] for w in waypoints if tuple(int(c) for c in w) in pos_of}
+        | {0, len(dedup) - 1}
+    )
+    return dedup, knots
+
+
+def _fit_collision_free(
+    pts_all: np.ndarray, knots: list[int], grid: GridMap | None, cell_size: float, org: np.ndarray
+) -> tuple[list[int], np.ndarray, np.ndarray, Any, bool]:
+    """Spline through the knot cells, densified until it leaves no free cell (64 rounds at most).
+
+    Returns the knots, their points, arc lengths, the spline and whether it is collision-free.
+    """
+    collision_free = True
+    for _ in range(64):
+        pts = pts_all[knots]
+        s_knots, spl = _spline(pts)
+        if grid is None:
+            break
+        hits = _collisions(spl, s_knots[-1], grid, cell_size, org)
+        if hits.size == 0:
+            break
+        # densify: add the middle path cell of every knot interval containing a collision
+        added = False
+        new = set(knots)
+        for s_hit in hits:
+            j = min(int(np.searchsorted(s_knots, s_hit, side="right")) - 1, len(knots) - 2)
+            a, b = knots[j], knots[j + 1]
+            if b - a > 1:
+                new.add((a + b) // 2)
+                added = True
+        if not added:
+            collision_free = False
+            break
+        knots = sorted(new)
+    else:
+        collision_free = False
+    return knots, pts, s_knots, spl, collision_free
+
+
 def trajectory_from_path(
     path: Sequence[Sequence[int]],
     cell_size: float = 1.0,
@@ -178,51 +238,10 @@ def trajectory_from_path(
         ("dt", dt),
     ):
         require_positive(name, value)
-    cells = [tuple(int(c) for c in p) for p in path]
-    if any(len(c) != 2 for c in cells):
-        raise MapError("trajectories are generated for 2-D paths only")
-    dedup = [cells[0]] + [c for a, c in zip(cells[:-1], cells[1:]) if c != a]
-    if len(dedup) < 2:
-        raise PlanningError("a trajectory needs a path of at least two distinct cells")
-    pos_of = {c: i for i, c in enumerate(dedup)}
-    if waypoints is None:
-        if grid is not None:
-            from .postprocess import shortcut
-
-            way_idx = shortcut(grid, grid.indices(dedup))
-            waypoints = grid.cells(way_idx)
-        else:
-            waypoints = dedup
-    knots = sorted(
-        {pos_of[tuple(int(c) for c in w)] for w in waypoints if tuple(int(c) for c in w) in pos_of}
-        | {0, len(dedup) - 1}
-    )
+    dedup, knots = _path_knots(path, waypoints, grid)
     org = np.asarray(origin, dtype=float)
     pts_all = np.asarray(dedup, dtype=float) * cell_size + org
-    collision_free = True
-    for _ in range(64):
-        pts = pts_all[knots]
-        s_knots, spl = _spline(pts)
-        if grid is None:
-            break
-        hits = _collisions(spl, s_knots[-1], grid, cell_size, org)
-        if hits.size == 0:
-            break
-        # densify: add the middle path cell of every knot interval containing a collision
-        added = False
-        new = set(knots)
-        for s_hit in hits:
-            j = min(int(np.searchsorted(s_knots, s_hit, side="right")) - 1, len(knots) - 2)
-            a, b = knots[j], knots[j + 1]
-            if b - a > 1:
-                new.add((a + b) // 2)
-                added = True
-        if not added:
-            collision_free = False
-            break
-        knots = sorted(new)
-    else:
-        collision_free = False
+    knots, pts, s_knots, spl, collision_free = _fit_collision_free(pts_all, knots, grid, cell_size, org)
     return _time_parameterise(
         spl,
         s_knots[-1],
