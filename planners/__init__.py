@@ -7,8 +7,12 @@ Discrete planning (one interface for every algorithm)::
     result = planner("de-mmaco").solve(PlanningProblem(grid, (1, 11), (30, 40)), seed=0)
     result.length, result.smoothed_length, result.path
 
+The default ant planners use the goal's position and the ants' neighbourhood only (the
+``detour`` heuristic and a local search inside a window of radius <= 8 around the ant's
+path); ``heuristic="cost-to-go"`` is the oracle guided by an exact whole-map search.
+
 Modules: :mod:`.grid` (GridMap), :mod:`.mapio` (readers/writers, scenarios), :mod:`.astar`,
-:mod:`.antwalk` (compiled ant walks), :mod:`.mmas`, :mod:`.demmaco`, :mod:`.iaco`,
+:mod:`.antwalk` (compiled ant walks), :mod:`.localsearch` (bounded-window local search), :mod:`.mmas`, :mod:`.demmaco`, :mod:`.iaco`,
 :mod:`.psorrt`, :mod:`.postprocess`, :mod:`.trajectory`, :mod:`.replanning`, :mod:`.plot`,
 :mod:`.benchmark`.  The continuous optimisers are in :mod:`dmeda_ctrl.optim`.
 The names below are imported lazily so ``import dmeda_ctrl.planners`` stays cheap.
@@ -33,6 +37,12 @@ _EXPORTS = {
     "PLANNERS": "base",
     "planner": "base",
     "HEURISTICS": "base",
+    "ORACLE": "base",
+    "ORACLE_LABEL": "base",
+    "heuristic_label": "base",
+    "LocalSearch": "localsearch",
+    "improve_path": "localsearch",
+    "walk_throughput": "benchmark",
     "astar_search": "astar",
     "cost_to_go": "astar",
     "trajectory_from_path": "trajectory",

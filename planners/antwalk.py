@@ -313,8 +313,8 @@ class Colony:
         tau0: float,
         pheromone: np.ndarray | None = None,
         local_search: str = "none",
-        ls_window: int = 24,
-        ls_radius: int = 4,
+        ls_window: int = 40,
+        ls_radius: int = 6,
         ls_passes: int = 2,
     ) -> None:
         self.grid = grid

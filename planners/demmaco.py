@@ -78,10 +78,10 @@ class DEMMACOOptions:
     tau_ratio: float = 50.0
     deposit: str = "iteration"
     heuristic: str = "detour"
-    epsilon: float = 0.1
+    epsilon: float = 0.5
     local_search: str = "window"
-    ls_window: int = 24
-    ls_radius: int = 4
+    ls_window: int = 40
+    ls_radius: int = 6
     ls_passes: int = 2
     ls_ants: int = 1
 

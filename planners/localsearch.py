@@ -325,7 +325,7 @@ class LocalSearch:
         Number of :meth:`improve` calls.
     """
 
-    def __init__(self, grid: GridMap, window: int = 16, radius: int = 3, max_passes: int = 4) -> None:
+    def __init__(self, grid: GridMap, window: int = 40, radius: int = 6, max_passes: int = 2) -> None:
         self.grid = grid
         self.window = int(window)
         self.radius = int(radius)
@@ -389,7 +389,7 @@ class LocalSearch:
 
 
 def improve_path(
-    grid: GridMap, path: np.ndarray, window: int = 16, radius: int = 3, max_passes: int = 4
+    grid: GridMap, path: np.ndarray, window: int = 40, radius: int = 6, max_passes: int = 2
 ) -> np.ndarray:
     """One-shot :meth:`LocalSearch.improve` of *path* (see the module docstring).
 

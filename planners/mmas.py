@@ -68,7 +68,7 @@ class MMASOptions:
         ``goal`` (default, octile distance to the goal), ``local`` (paper) or the oracle
         ``cost-to-go`` (alias ``field``; guided by an exact whole-map search).
     epsilon : float
-        ε of the oracle heuristic.
+        ε of the ``detour`` and oracle heuristics (η = 1/(detour + ε)); 0.5 by default.
     local_search : str
         ``window`` (default), ``shortcut`` or ``none`` (``True``/``False`` = window/none).
     ls_window, ls_radius, ls_passes : int
@@ -88,10 +88,10 @@ class MMASOptions:
     deposit: str = "iteration"
     reinit_after: int = 10
     heuristic: str = "detour"
-    epsilon: float = 0.1
+    epsilon: float = 0.5
     local_search: str = "window"
-    ls_window: int = 24
-    ls_radius: int = 4
+    ls_window: int = 40
+    ls_radius: int = 6
     ls_passes: int = 2
     ls_ants: int = 1
 

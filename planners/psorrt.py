@@ -172,8 +172,8 @@ class PSORRTOptions:
     c2: float = 1.5
     heuristic: str = "none"
     local_search: str = "window"
-    ls_window: int = 24
-    ls_radius: int = 4
+    ls_window: int = 40
+    ls_radius: int = 6
     ls_passes: int = 2
     ls_ants: int = 1
 

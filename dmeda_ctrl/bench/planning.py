@@ -60,7 +60,7 @@ __all__ = [
 PLANNERS = ("de-mmaco", "mmas", "iaco", "pso-rrt", "astar")
 #: Equal walk budget of the comparisons (full / quick runs).
 WALKS = 400
-QUICK_WALKS = 100
+QUICK_WALKS = 40
 #: Moving AI maps of the performance suite (dao set).
 MOVINGAI_MAPS = ("arena", "den009d", "lak105d")
 
