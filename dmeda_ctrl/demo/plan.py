@@ -76,7 +76,7 @@ def plan_stage(ctx: DemoContext) -> dict[str, Any]:
         },
         problem.start,
         problem.goal,
-        title="default DE-MMACO (no whole-map search) vs A*, 20x20, 20 % obstacles",
+        title="default DE-MMACO (no whole-map search) vs A*, 20x20",
         smoothed=True,
     )
     save_figure(fig, ctx.out / "map_paths.png")
