@@ -204,20 +204,26 @@ def fig8_convergence(walks: list[int], curves: dict[str, dict[str, list]], path:
     -------
     None
     """
-    fig, ax = _figure(9.5, 5.2)
-    a = ax[0, 0]
+    fig, ax = _figure(14, 5.2, 2)
     x = np.asarray(walks, dtype=float)
-    for k, (label, c) in enumerate(curves.items()):
-        med = np.array([np.nan if v is None else v for v in c["median"]], dtype=float)
-        lo = np.array([np.nan if v is None else v for v in c["q25"]], dtype=float)
-        hi = np.array([np.nan if v is None else v for v in c["q75"]], dtype=float)
-        style = "--" if "whole-map" in label else (":" if "paper" in label else "-")
-        line = a.plot(x, med, style, marker="o", ms=3, lw=1.3, color=f"C{k % 10}", label=_wrap(label, 70))[0]
-        a.fill_between(x, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
-    a.axhline(1.0, color="k", lw=0.8)
-    a.set_xscale("log")
-    a.set_xlabel("ant walks (PSO-RRT: path constructions)")
-    a.set_ylabel("length / A* (median, IQR band)")
-    a.set_title("Convergence at equal walks", fontsize=9)
-    a.legend(fontsize=6, loc="upper right")
+    for a, zoom in ((ax[0, 0], False), (ax[0, 1], True)):
+        for k, (label, c) in enumerate(curves.items()):
+            med = np.array([np.nan if v is None else v for v in c["median"]], dtype=float)
+            lo = np.array([np.nan if v is None else v for v in c["q25"]], dtype=float)
+            hi = np.array([np.nan if v is None else v for v in c["q75"]], dtype=float)
+            style = "--" if "whole-map" in label else (":" if "paper" in label else "-")
+            line = a.plot(
+                x, med, style, marker="o", ms=3, lw=1.3, color=f"C{k % 10}", label=_wrap(label, 60)
+            )[0]
+            a.fill_between(x, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
+        a.axhline(1.0, color="k", lw=0.8)
+        a.set_xscale("log")
+        a.set_xlabel("ant walks (PSO-RRT: path constructions)")
+        a.set_ylabel("length / A* (median, IQR band)")
+        if zoom:
+            a.set_ylim(0.995, 1.10)
+            a.set_title("zoom: 1.0–1.1", fontsize=9)
+        else:
+            a.set_title("Convergence at equal walks", fontsize=9)
+            a.legend(fontsize=6, loc="upper right")
     _save(fig, path)
