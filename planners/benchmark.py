@@ -216,6 +216,7 @@ def walk_throughput(
     walks: int = 2000,
     seed: int = 0,
     heuristic: str = "detour",
+    epsilon: float = 0.5,
 ) -> dict[str, Any]:
     """Ant walks per second of the compiled walk alone (uniform pheromone, α = 1, β = 3, q0 = 0.5).
 
@@ -227,6 +228,8 @@ def walk_throughput(
         Walks timed per map (in batches of 10 ants).
     heuristic : str
         Ant heuristic.
+    epsilon : float
+        Its ε (the planners' default 0.5).
 
     Returns
     -------
@@ -241,7 +244,7 @@ def walk_throughput(
     batches = max(1, int(walks) // 10)
     for _ in range(int(maps)):
         grid, _ = random_connected_grid((size, size), density, rng)
-        colony = Colony(grid, 0, grid.n_cells - 1, heuristic, 0.1, 10, 1.0)
+        colony = Colony(grid, 0, grid.n_cells - 1, heuristic, epsilon, 10, 1.0)
         colony.walk(10, 1.0, 3.0, 0.5, rng)  # compile / cache load
         t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(batches):
