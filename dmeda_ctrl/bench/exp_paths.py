@@ -133,7 +133,7 @@ def _curve_stats(out: list[dict], label: str) -> dict[str, list]:
 
 # --------------------------------------------------------------------------- Fig. 8
 def fig8(ctx: BenchContext) -> ExperimentResult:
-    """Fig. 8: every configuration at equal walks on random 30×30 maps, paths and convergence curves.
+    """Fig. 8: every configuration at equal walks on random 50×50 maps, paths and convergence curves.
 
     Parameters
     ----------
@@ -151,7 +151,7 @@ def fig8(ctx: BenchContext) -> ExperimentResult:
     walks = _walks(ctx)
     map_seeds = task_seeds(ctx.seed, "fig8/map", n)
     seeds = task_seeds(ctx.seed, "fig8", n)
-    size = 20 if ctx.quick else 30
+    size = 20 if ctx.quick else 50
     out = map_tasks(
         ctx.executor,
         [
@@ -290,6 +290,10 @@ def _fig8_notes(out: list[dict], labels: list[str], n: int, size: int, walks: in
                 )
         if "mmas" in group:
             notes.append(de_vs_mmas(_lengths(out, de), _lengths(out, group["mmas"]), fam))
+            marks = out[0]["checkpoints"]
+            k = next((i for i, c in enumerate(marks) if c >= walks // 8), 0)
+            at = [[o["results"][lab]["curve"][k] for o in out] for lab in (de, group["mmas"])]
+            notes.append(de_vs_mmas(at[0], at[1], f"{fam}; early, at {marks[k]} walks, on the ratio to A*"))
     return notes
 
 

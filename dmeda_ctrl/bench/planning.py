@@ -224,7 +224,7 @@ def compare_run(
 
 
 def fig8_run(
-    map_seed: int, seed: int, size: int = 30, density: float = 0.25, walks: int = WALKS
+    map_seed: int, seed: int, size: int = 50, density: float = 0.25, walks: int = WALKS
 ) -> dict[str, Any]:
     """Fig. 8: :func:`compare_run` with the ``own``, ``paper`` and ``oracle`` families, paths kept.
 
