@@ -326,14 +326,14 @@ def table2_planning(ctx: BenchContext) -> tuple[list[dict], list[dict], list[dic
     walks = _walks(ctx)
     size50 = 30 if ctx.quick else 50
     seeds = {k: task_seeds(ctx.seed, f"table2/{k}", n) for k in ("replan", "grid20", "grid50")}
-    tasks = (
-        [Task(f"{_P}:replanning_repeat", dict(runs=maps, seed=s, walks=walks)) for s in seeds["replan"]]
-        + [Task(f"{_P}:grid_repeat", dict(size=20, maps=maps, seed=s, walks=walks)) for s in seeds["grid20"]]
-        + [
-            Task(f"{_P}:grid_repeat", dict(size=size50, maps=maps, seed=s, walks=walks))
-            for s in seeds["grid50"]
-        ]
-    )
+    fams = ("own",) if ctx.quick else ("own", "paper")  # quick: a smoke test of the same code
+    grid = [(20, s) for s in seeds["grid20"]] + [(size50, s) for s in seeds["grid50"]]
+    tasks = [
+        Task(f"{_P}:replanning_repeat", dict(runs=maps, seed=s, walks=walks)) for s in seeds["replan"]
+    ] + [
+        Task(f"{_P}:grid_repeat", dict(size=z, maps=maps, seed=s, walks=walks, families=fams))
+        for z, s in grid
+    ]
     out = map_tasks(ctx.executor, tasks, "table2 planning")
     groups = {"replan": out[:n], "grid20": out[n : 2 * n], "grid50": out[2 * n :]}
     raw = _table2_raw(groups)
