@@ -25,7 +25,6 @@ PENDING: frozenset[str] = frozenset(
         "dmeda_ctrl.bench.exp_control",
         "dmeda_ctrl.bench.exp_planning",
         "dmeda_ctrl.bench.experiments",
-        "dmeda_ctrl.bench.figures",
         "dmeda_ctrl.cli",
         "dmeda_ctrl.commands",
         "dmeda_ctrl.commands.bench",
