@@ -28,8 +28,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from ._numba import njit
 
+from ._numba import njit
 from .astar import _heur
 from .grid import GridMap
 
