@@ -3,6 +3,8 @@ the bounded-window local search; equal walk budgets and the labelled oracle in t
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from scipy.ndimage import binary_dilation
@@ -241,4 +243,8 @@ def test_data_dir_env_and_loud_skip(monkeypatch, tmp_path):
     assert "skipped" in out and "not found" in out["skipped"]
     monkeypatch.delenv(datasets.DATA_ENV)
     default = datasets.data_dir()
-    assert default is not None and default.parts[-2:] == ("shared", "benchmarks")
+    if os.environ.get("DMEDA_TEST_INSTALLED"):  # an installed copy has no checkout default
+        assert default is None
+        assert "set DMEDA_DATA" in datasets.movingai_map("arena")[1]
+    else:
+        assert default is not None and default.parts[-2:] == ("shared", "benchmarks")
