@@ -17,6 +17,7 @@ from dmeda_ctrl.errors import ConfigError
 FIGURES = (
     "fig7_convergence.png",
     "fig8_paths.png",
+    "fig8_convergence.png",
     "fig9_tracking.png",
     "fig10_disturbance.png",
     "fig11_velocity.png",
