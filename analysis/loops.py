@@ -42,6 +42,7 @@ __all__ = [
     "analytic_velocity_loop",
     "peak_gain",
     "delay_margin",
+    "rhp_pole_count",
 ]
 
 #: Frequencies below this [rad/s] count as static gain in the margin computation: the
@@ -52,15 +53,40 @@ _EPSW = 1e-3
 _CHANNELS = {"acceleration": ("v", "omega"), "torque": ("tau_r", "tau_l")}
 
 
-def analytic_velocity_loop(kf: float, beta1: float, beta2: float):
-    """Closed-form L(s) of one DME-DA velocity channel (no friction) as control.TransferFunction."""
+def analytic_velocity_loop(kf: float, beta1: float, beta2: float) -> Any:
+    """Closed-form L(s) of one DME-DA velocity channel (no friction).
+
+    Parameters
+    ----------
+    kf : float
+        Velocity-loop gain K_f [1/s].
+    beta1, beta2 : float
+        ESO gains.
+
+    Returns
+    -------
+    control.TransferFunction
+    """
     import control
 
     return control.tf([kf, kf * beta1 + beta2, kf * beta2], [1.0, beta1, 0.0, 0.0], name="L")
 
 
-def peak_gain(sys, omega: np.ndarray) -> tuple[float, float]:
-    """Peak of |G(jω)| over the grid, refined by a local search; returns (peak, frequency)."""
+def peak_gain(sys: Any, omega: np.ndarray) -> tuple[float, float]:
+    """Peak of |G(jω)| over the grid, refined by a local search.
+
+    Parameters
+    ----------
+    sys : control.LTI
+        A SISO system.
+    omega : ndarray
+        Frequency grid [rad/s].
+
+    Returns
+    -------
+    (float, float)
+        Peak gain and the frequency [rad/s] where it occurs.
+    """
     from scipy.optimize import minimize_scalar
 
     mag = np.abs(evaluate(sys, omega))
@@ -92,15 +118,21 @@ def _reduce(sys, tol: float = 1e-9):
         return sys
 
     def krylov_basis(A_, B_):
-        K = [B_]
-        for _ in range(A_.shape[0] - 1):
-            K.append(A_ @ K[-1])
-        M = np.hstack(K)
-        scale = np.linalg.norm(M, axis=0, keepdims=True)
-        M = M / np.where(scale > 0, scale, 1.0)
-        U, s, _ = np.linalg.svd(M, full_matrices=True)
-        r = int(np.sum(s > tol * max(s.max(initial=0.0), 1.0)))
-        return U[:, :r]
+        # orthonormal basis of span[B, AB, A²B, ...] by block Arnoldi with re-orthogonalisation:
+        # the raw Krylov matrix spreads over ‖A‖^n (1e20 here) and loses controllable directions
+        m = A_.shape[0]
+        V = np.zeros((m, 0))
+        W, ref = B_, max(float(np.linalg.norm(B_, 2)), np.finfo(float).tiny)
+        while V.shape[1] < m and W.size:
+            for _ in range(2):
+                W = W - V @ (V.T @ W)
+            U, s, _ = np.linalg.svd(W, full_matrices=False)
+            block = U[:, s > tol * ref]
+            if block.shape[1] == 0:
+                break
+            V = np.hstack([V, block])
+            W, ref = A_ @ block, max(float(np.linalg.norm(A_, 2)), np.finfo(float).tiny)
+        return V[:, :m]
 
     Vc = krylov_basis(A, B)  # controllable subspace
     Ac, Bc, Cc = Vc.T @ A @ Vc, Vc.T @ B, C @ Vc
@@ -150,7 +182,8 @@ class ChannelLoop:
     bandwidth_rad_s : float
         −3 dB bandwidth of T (``control.bandwidth``).
     open_loop_rhp_poles : int
-        Poles of L in the open right half plane. When > 0 the closed loop is stable only
+        Poles of L in the open right half plane (:func:`rhp_pole_count`: a multiple pole
+        at 0 split by rounding is not counted). When > 0 the closed loop is stable only
         with that many counter-clockwise encirclements of −1, and a negative phase margin
         does not mean instability (read the margins with the Nyquist plot).
     """
@@ -174,7 +207,12 @@ class ChannelLoop:
     open_loop_rhp_poles: int = 0
 
     def to_dict(self) -> dict[str, Any]:
-        """Numbers of this loop (no transfer functions)."""
+        """Numbers of this loop (no transfer functions).
+
+        Returns
+        -------
+        dict
+        """
         gm = self.gain_margin
         return {
             "channel": self.channel,
@@ -230,14 +268,29 @@ class LoopAnalysis:
         return self.closed_loop.stable
 
     def channel(self, name: str) -> ChannelLoop:
-        """The loop of one channel by name."""
+        """The loop of one channel by name.
+
+        Parameters
+        ----------
+        name : str
+            ``"v"``, ``"omega"``, ``"tau_r"`` or ``"tau_l"``.
+
+        Returns
+        -------
+        ChannelLoop
+        """
         for c in self.channels:
             if c.channel == name:
                 return c
         raise AnalysisError(f"no channel {name!r}; channels are {[c.channel for c in self.channels]}")
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON form used by ``dmeda analyse loop``."""
+        """JSON form used by ``dmeda analyse loop``.
+
+        Returns
+        -------
+        dict
+        """
         return {
             "stable": self.stable,
             "verdict": self.closed_loop.verdict,
@@ -255,6 +308,51 @@ class LoopAnalysis:
             "channels": {c.channel: c.to_dict() for c in self.channels},
             "notes": list(self.notes),
         }
+
+
+def rhp_pole_count(A: Any, axis_tol: float = 1e-6) -> int:
+    """Number of eigenvalues of *A* in the open right half plane, robust to rounding.
+
+    Two rules decide what lies *on* the imaginary axis (marginal, not RHP):
+
+    * A k-fold eigenvalue at 0 (the double integrator of the ESO loop, a triple one when
+      the kinematic loop is closed) is computed as k values of modulus ≈ ε^(1/k)·‖A‖ around
+      0 — one of them may land at +1e-6 — while their mean stays at the rounding level.
+      The largest group of the k eigenvalues nearest 0 whose modulus is within
+      10·ε^(1/k)·‖A‖ and whose mean is within 100·n·ε·‖A‖ of 0 is on the axis.
+    * Any eigenvalue with |Re λ| <= *axis_tol* · max|λ| is on the axis: relative to the
+      fastest mode its growth or decay is below what the linearisation can resolve (with
+      the default 1e-6 and poles up to 300 rad/s: time constants beyond an hour).
+
+    Parameters
+    ----------
+    A : array_like
+        Square state matrix (of the loop transfer function L).
+    axis_tol : float
+        Relative real-part tolerance of the second rule.
+
+    Returns
+    -------
+    int
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    n = A.shape[0]
+    if A.size == 0:
+        return 0
+    eps = float(np.finfo(float).eps)
+    scale = max(float(np.linalg.norm(A, 2)), float(np.finfo(float).tiny))
+    ev = np.linalg.eigvals(A)
+    order = np.argsort(np.abs(ev))
+    on_axis = np.abs(ev.real) <= max(100.0 * n * eps * scale, axis_tol * float(np.abs(ev).max()))
+    for k in range(n, 0, -1):
+        group = ev[order[:k]]
+        if (
+            np.abs(group).max() <= 10.0 * eps ** (1.0 / k) * scale
+            and abs(group.mean()) <= 100.0 * n * eps * scale
+        ):
+            on_axis[order[:k]] = True
+            break
+    return int(np.sum((ev.real > 0) & ~on_axis))
 
 
 def _channel_loop(name: str, A, B, C, i: int, omega: np.ndarray) -> ChannelLoop:
@@ -300,7 +398,7 @@ def _channel_loop(name: str, A, B, C, i: int, omega: np.ndarray) -> ChannelLoop:
         Mt_frequency=wmt,
         sensitivity_bandwidth_rad_s=_crossing_bandwidth(S, omega, 1 / math.sqrt(2), True),
         bandwidth_rad_s=bw,
-        open_loop_rhp_poles=int(np.sum(np.linalg.eigvals(L.A).real > 1e-9)) if L.A.size else 0,
+        open_loop_rhp_poles=rhp_pole_count(L.A),
     )
 
 
@@ -331,6 +429,10 @@ def loop_analysis(
         Where to cut (see module notes).
     omega : array, optional
         Frequency grid [rad/s] for the peaks (default 1e-3 ... 1e5, 3000 points).
+
+    Returns
+    -------
+    LoopAnalysis
     """
     if coordinates not in _CHANNELS:
         raise AnalysisError(f"coordinates must be one of {sorted(_CHANNELS)}, got {coordinates!r}")

@@ -39,6 +39,7 @@ import numpy as np
 from dmeda_ctrl.config import ESOGains
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.models.eso import ESODesign, design_eso
+from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import require_positive
 
 from .observer_order import ObserverAnalysis, analyse_design
@@ -451,6 +452,7 @@ def parse_sweep_range(text: str) -> np.ndarray:
         raise AnalysisError(f"sweep range {text!r}: LO and HI must be finite and > 0")
     if lo > hi:
         raise AnalysisError(f"empty sweep range {text!r}: LO > HI")
+    check_limit("batch", n, f"sweep range {text!r} ({n} analyses)")
     if n == 1 or lo == hi:
         return np.full(n, lo)
     return np.geomspace(lo, hi, n)

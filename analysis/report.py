@@ -26,7 +26,13 @@ from matplotlib.figure import Figure
 
 from dmeda_ctrl.config import RECOMMENDED_ESO_BANDWIDTH, Config, ESOGains, config_to_dict, default_config
 from dmeda_ctrl.errors import AnalysisError
-from dmeda_ctrl.io import atomic_write_bytes, atomic_write_text, dumps_json
+from dmeda_ctrl.io import (
+    atomic_write_bytes,
+    atomic_write_text,
+    check_output_directory,
+    dumps_json,
+    output_directory,
+)
 
 from . import frequency as fq
 from .error_models import kinematic_error_model, straight_line_kinematic_poles, tracking_error_model
@@ -710,13 +716,15 @@ def write_report(
     png: bool = False,
     simulate_square: bool = True,
     svg: bool = False,
+    force: bool = False,
 ) -> ReportResult:
-    """Write ``report.html`` (self-contained) and ``summary.json`` into *out_dir*.
+    """Write ``report.html`` (self-contained) and ``summary.json`` into the folder *out_dir*.
 
     Parameters
     ----------
     out_dir : path
-        Output folder (created).
+        Output folder: new or empty, or earlier dmeda output (replaced only with *force*);
+        written as a whole when the report is complete (:func:`dmeda_ctrl.io.output_directory`).
     config : Config, optional
         Configuration (default: the paper's parameters).
     eso : {"paper", "recommended", "config"} or ESOGains
@@ -729,36 +737,45 @@ def write_report(
         Also write each figure as an SVG file.
     simulate_square : bool
         Run the nonlinear square-wave simulations (the time-domain column).
+    force : bool
+        Replace *out_dir* if it holds earlier dmeda output.
 
     Returns
     -------
     ReportResult
-        The files written, the summary and the wall time.
+        The files written (paths in *out_dir*), the summary and the wall time.
+
+    Raises
+    ------
+    OutputPathError
+        *out_dir* may not be written (checked before any work).
     """
     t0 = time.perf_counter()
-    out = Path(out_dir)
-    config = config or default_config()
-    data = build_report_data(config, eso, quick, simulate_square)
-    dpi = 80 if quick else 110
-    pngs = {name: fq.figure_png(fig, dpi=dpi) for name, fig in data.figures.items()}
-    images = {
-        name: "data:image/png;base64," + base64.b64encode(b).decode("ascii") for name, b in pngs.items()
-    }
-    ctx = dict(
-        data.context,
-        images=images,
-        generated=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
-        quick=quick,
-    )
-    html = _render(ctx)
-    files = [atomic_write_text(out / "report.html", html)]
-    files.append(atomic_write_text(out / "summary.json", dumps_json(data.summary, indent=1)))
-    if png:
-        for name, b in pngs.items():
-            files.append(atomic_write_bytes(out / f"{name}.png", b))
-    if svg:
-        for name, fig in data.figures.items():
-            files.append(atomic_write_bytes(out / f"{name}.svg", fq.figure_svg(fig)))
+    final = check_output_directory(out_dir, force)
+    with output_directory(out_dir, "dmeda report", force=force) as out:  # fails fast if unwritable
+        config = config or default_config()
+        data = build_report_data(config, eso, quick, simulate_square)
+        dpi = 80 if quick else 110
+        pngs = {name: fq.figure_png(fig, dpi=dpi) for name, fig in data.figures.items()}
+        images = {
+            name: "data:image/png;base64," + base64.b64encode(b).decode("ascii") for name, b in pngs.items()
+        }
+        ctx = dict(
+            data.context,
+            images=images,
+            generated=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+            quick=quick,
+        )
+        html = _render(ctx)
+        files = [atomic_write_text(out / "report.html", html)]
+        files.append(atomic_write_text(out / "summary.json", dumps_json(data.summary, indent=1)))
+        if png:
+            for name, b in pngs.items():
+                files.append(atomic_write_bytes(out / f"{name}.png", b))
+        if svg:
+            for name, fig in data.figures.items():
+                files.append(atomic_write_bytes(out / f"{name}.svg", fq.figure_svg(fig)))
+    files = [final / f.name for f in files]
     return ReportResult(
         html=files[0], files=tuple(files), summary=data.summary, seconds=time.perf_counter() - t0
     )

@@ -9,26 +9,64 @@ Subcommands are registered in one place, :data:`COMMANDS`.  Each command module 
 ``run(args)``
     does the work; returns an ``int`` exit status or ``None`` (0).
 
-Conventions: ``--json`` prints exactly one JSON object on stdout (:func:`emit`); bad usage
-or input prints one line on stderr and exits 2; a failed computation exits 1; tracebacks
-only with ``-v``.
+Conventions, enforced here for every command:
+
+* ``--json`` prints exactly one JSON object on stdout (:func:`emit`), with ``"schema"``
+  (:data:`~dmeda_ctrl.io.JSON_SCHEMA`) and a ``"versions"`` block; infinite values are the
+  strings ``"inf"``/``"-inf"``, undefined ones ``null`` (:func:`dmeda_ctrl.io.to_jsonable`).
+* Bad usage or input prints one line on stderr and exits 2; a failed computation exits 1;
+  an interrupt (SIGINT) exits 130, a termination request (SIGTERM) 143; tracebacks only
+  with ``-v``; ``--quiet`` silences progress and information on stderr (:func:`info`).
+* Options declared with :func:`add_output_file` / :func:`add_input_file` form one
+  :class:`~dmeda_ctrl.io.OutputFiles` transaction per run: an output that is one of the
+  inputs is refused before any work, and a command that fails writes none of its output
+  files.  Output folders follow :func:`dmeda_ctrl.io.check_output_directory`
+  (:func:`add_output_folder` adds ``--out`` and ``--force``).
+* Numeric options use the argument types below, whose messages name the option
+  (``argument --seed: expected non-negative integer, got '-1'``); values that look like
+  negative numbers (``--start -1,0``) are values, not options.
+* Temporaries of killed runs are cleaned by the next run (:func:`dmeda_ctrl.io.clean_stale_fmu_folders`,
+  :func:`dmeda_ctrl.io.clean_stale_temporaries`).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import math
+import re
+import signal
 import sys
+import threading
 import traceback
-from collections.abc import Callable, Mapping, Sequence
-from types import ModuleType
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from types import FrameType, ModuleType
 from typing import Any, NoReturn
 
 from ._version import __version__
 from .errors import DmedaError, is_input_error
-from .io import dumps_json
+from .io import JSON_SCHEMA, OutputFiles, clean_stale_fmu_folders, dumps_json, versions
 from .registry import Registry
 
-__all__ = ["COMMANDS", "main", "build_parser", "emit", "parse_point", "ArgumentParser"]
+__all__ = [
+    "COMMANDS",
+    "main",
+    "build_parser",
+    "emit",
+    "info",
+    "parse_point",
+    "ArgumentParser",
+    "Terminated",
+    "add_output_file",
+    "add_input_file",
+    "add_output_folder",
+    "declared_files",
+    "nonnegative_int",
+    "positive_int",
+    "finite_float",
+    "nonnegative_float",
+    "positive_float",
+]
 
 #: Subcommand name -> module implementing it (imported when the parser is built).
 COMMANDS: Registry[ModuleType] = Registry("command", normalise_names=False)
@@ -38,17 +76,265 @@ for _name in ("plan", "optimize", "track", "analyse", "report", "fmu", "bench", 
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 128 + int(signal.SIGTERM)
+
+_OUTPUT_TAG = "_dmeda_output__"
+_INPUT_TAG = "_dmeda_input__"
 
 
 class ArgumentParser(argparse.ArgumentParser):
-    """ArgumentParser whose errors are a single line on stderr and exit status 2."""
+    """ArgumentParser whose errors are a single line on stderr and exit status 2.
+
+    Any argument that starts with ``-`` followed by a digit or a point (``-1``, ``-1,0``,
+    ``-.5``), or that is ``-inf``/``-nan``, is taken as a value, so ``--start -1,0`` and
+    ``--dt -inf`` reach the option's own check.
+
+    Parameters
+    ----------
+    *args, **kwargs
+        As for :class:`argparse.ArgumentParser`.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-(\.?\d|inf(inity)?$|nan$)", re.IGNORECASE)
 
     def error(self, message: str) -> NoReturn:
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+        """Print *message* as one line and exit with status 2.
+
+        Parameters
+        ----------
+        message : str
+            The problem.
+
+        Returns
+        -------
+        NoReturn
+        """
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {' '.join(message.split())}\n")
 
 
-def _common_options() -> argparse.ArgumentParser:
-    common = argparse.ArgumentParser(add_help=False)
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread when the process receives SIGTERM (handled like SIGINT)."""
+
+
+# --------------------------------------------------------------------------- argument types
+def _integer(text: str) -> int | None:
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        value = float(text)
+    except ValueError:
+        return None
+    return int(value) if math.isfinite(value) and value.is_integer() else None
+
+
+def _int_type(text: str, low: int, expected: str) -> int:
+    value = _integer(text)
+    if value is None or value < low:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+    return value
+
+
+def nonnegative_int(text: str) -> int:
+    """Argument type: an integer >= 0 (``1e3`` accepted when integral).
+
+    Parameters
+    ----------
+    text : str
+        The argument.
+
+    Returns
+    -------
+    int
+    """
+    return _int_type(text, 0, "non-negative integer")
+
+
+def positive_int(text: str) -> int:
+    """Argument type: an integer >= 1 (``1e8`` accepted, then checked against the limits).
+
+    Parameters
+    ----------
+    text : str
+        The argument.
+
+    Returns
+    -------
+    int
+    """
+    return _int_type(text, 1, "positive integer")
+
+
+def _float_type(text: str, expected: str, ok: Callable[[float], bool]) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and ok(value)):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+    return value
+
+
+def finite_float(text: str) -> float:
+    """Argument type: a finite number.
+
+    Parameters
+    ----------
+    text : str
+        The argument.
+
+    Returns
+    -------
+    float
+    """
+    return _float_type(text, "finite number", lambda v: True)
+
+
+def nonnegative_float(text: str) -> float:
+    """Argument type: a finite number >= 0.
+
+    Parameters
+    ----------
+    text : str
+        The argument.
+
+    Returns
+    -------
+    float
+    """
+    return _float_type(text, "finite number >= 0", lambda v: v >= 0)
+
+
+def positive_float(text: str) -> float:
+    """Argument type: a finite number > 0.
+
+    Parameters
+    ----------
+    text : str
+        The argument.
+
+    Returns
+    -------
+    float
+    """
+    return _float_type(text, "finite number > 0", lambda v: v > 0)
+
+
+def parse_point(text: str, name: str = "point") -> tuple[int, ...]:
+    """Parse ``"X,Y"`` or ``"X,Y,Z"`` into a tuple of ints (for ``--start``/``--goal``).
+
+    Parameters
+    ----------
+    text : str
+        The argument.
+    name : str
+        Option name for messages.
+
+    Returns
+    -------
+    tuple of int
+    """
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) not in (2, 3):
+        raise argparse.ArgumentTypeError(f"{name} must be X,Y or X,Y,Z, got {text!r}")
+    try:
+        return tuple(int(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{name} must be integers, got {text!r}") from None
+
+
+# --------------------------------------------------------------------------- file options
+def _tag(parser: argparse.ArgumentParser, tag: str, action: argparse.Action) -> argparse.Action:
+    label = action.option_strings[-1] if action.option_strings else (action.metavar or action.dest)
+    parser.set_defaults(**{f"{tag}{action.dest}": str(label)})
+    return action
+
+
+def add_output_file(parser: argparse.ArgumentParser, *flags: str, **kwargs: Any) -> argparse.Action:
+    """Add an option naming an output file (part of the run's output transaction).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The (sub)command's parser.
+    *flags : str
+        Option strings (``"--csv"``).
+    **kwargs
+        As for :meth:`argparse.ArgumentParser.add_argument`.
+
+    Returns
+    -------
+    argparse.Action
+    """
+    return _tag(parser, _OUTPUT_TAG, parser.add_argument(*flags, **kwargs))
+
+
+def add_input_file(parser: argparse.ArgumentParser, *flags: str, **kwargs: Any) -> argparse.Action:
+    """Add an argument naming an input file (no output of the run may be that file).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The (sub)command's parser.
+    *flags : str
+        Option strings, or the name of a positional argument.
+    **kwargs
+        As for :meth:`argparse.ArgumentParser.add_argument`.
+
+    Returns
+    -------
+    argparse.Action
+    """
+    return _tag(parser, _INPUT_TAG, parser.add_argument(*flags, **kwargs))
+
+
+def add_output_folder(parser: argparse.ArgumentParser, help: str) -> None:
+    """Add ``--out DIR`` (required) and ``--force`` (replace earlier dmeda output).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The command's parser.
+    help : str
+        Help text of ``--out``.
+    """
+    parser.add_argument("--out", required=True, metavar="DIR", help=help)
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="replace DIR if it holds earlier output of dmeda (never other files)",
+    )
+
+
+def declared_files(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The output and input files named on the command line, by option.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments.
+
+    Returns
+    -------
+    (dict, dict)
+        ``({"--csv": "x.csv", ...}, {"--config": "c.toml", ...})``; options not given map
+        to ``None``.
+    """
+    found: dict[str, dict[str, Any]] = {_OUTPUT_TAG: {}, _INPUT_TAG: {}}
+    for key, label in vars(args).items():
+        for tag, into in found.items():
+            if key.startswith(tag):
+                into[label] = getattr(args, key[len(tag) :], None)
+    return found[_OUTPUT_TAG], found[_INPUT_TAG]
+
+
+# --------------------------------------------------------------------------- parser
+def _common_options() -> ArgumentParser:
+    common = ArgumentParser(add_help=False)
     common.add_argument(
         "-v",
         "--verbose",
@@ -57,6 +343,14 @@ def _common_options() -> argparse.ArgumentParser:
         help="show tracebacks and progress details",
     )
     common.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help="no progress or information on stderr (errors are still reported)",
+    )
+    add_input_file(
+        common,
         "--config",
         metavar="FILE",
         default=argparse.SUPPRESS,
@@ -66,7 +360,12 @@ def _common_options() -> argparse.ArgumentParser:
 
 
 def build_parser() -> ArgumentParser:
-    """Build the full ``dmeda`` parser with every registered subcommand."""
+    """Build the full ``dmeda`` parser with every registered subcommand.
+
+    Returns
+    -------
+    ArgumentParser
+    """
     common = _common_options()
     parser = ArgumentParser(
         prog="dmeda",
@@ -84,10 +383,13 @@ def build_parser() -> ArgumentParser:
     return parser
 
 
+# --------------------------------------------------------------------------- output
 def emit(
     args: argparse.Namespace, payload: Mapping[str, Any], text: str | Callable[[], str] | None = None
 ) -> None:
     """Report *payload*: one JSON object on stdout with ``--json``, else *text*.
+
+    The JSON object carries ``"schema"`` and a ``"versions"`` block besides *payload*.
 
     Parameters
     ----------
@@ -99,7 +401,9 @@ def emit(
         Human-readable form; defaults to ``key: value`` lines of *payload*.
     """
     if getattr(args, "json", False):
-        sys.stdout.write(dumps_json(dict(payload)) + "\n")
+        obj = {"schema": JSON_SCHEMA, **dict(payload)}
+        obj.setdefault("versions", versions())
+        sys.stdout.write(dumps_json(obj) + "\n")
         return
     if callable(text):
         text = text()
@@ -108,15 +412,20 @@ def emit(
     sys.stdout.write(text.rstrip("\n") + "\n")
 
 
-def parse_point(text: str, name: str = "point") -> tuple[int, ...]:
-    """Parse ``"X,Y"`` or ``"X,Y,Z"`` into a tuple of ints (for ``--start``/``--goal``)."""
-    parts = [p.strip() for p in text.split(",")]
-    if len(parts) not in (2, 3):
-        raise argparse.ArgumentTypeError(f"{name} must be X,Y or X,Y,Z, got {text!r}")
-    try:
-        return tuple(int(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{name} must be integers, got {text!r}") from None
+def info(args: argparse.Namespace, message: str) -> None:
+    """Write a progress or information line on stderr, unless ``--quiet`` or ``--json``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments.
+    message : str
+        The line.
+    """
+    if getattr(args, "quiet", False) or getattr(args, "json", False):
+        return
+    sys.stderr.write(message.rstrip("\n") + "\n")
+    sys.stderr.flush()
 
 
 def _one_line(exc: BaseException) -> str:
@@ -126,28 +435,84 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(msg.split())
 
 
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM raises :class:`Terminated` in the main thread."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        raise Terminated(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args: argparse.Namespace) -> int:
+    outputs, inputs = declared_files(args)
+    with OutputFiles(outputs, inputs) as files:
+        status = args._run(args)
+        status = EXIT_OK if status is None else int(status)
+        if status != EXIT_OK:
+            files.rollback()
+    return status
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``dmeda`` console script; returns the exit status."""
+    """Entry point of the ``dmeda`` console script.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit status: 0 success, 1 failed computation, 2 bad usage or input, 130 interrupted,
+        143 terminated.
+    """
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, usage errors
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     verbose = bool(getattr(args, "verbose", False))
     prog = f"dmeda {args.command}"
-    try:
-        status = args._run(args)
-    except KeyboardInterrupt:
-        sys.stderr.write(f"{prog}: interrupted\n")
-        return 130
-    except (DmedaError, ValueError, OSError) as exc:
-        if verbose:
-            traceback.print_exc()
-        sys.stderr.write(f"{prog}: error: {_one_line(exc)}\n")
-        return EXIT_USAGE if is_input_error(exc) else EXIT_FAILED
-    except Exception as exc:  # noqa: BLE001 - last-resort report, one line unless -v
-        if verbose:
-            traceback.print_exc()
-        sys.stderr.write(f"{prog}: internal error: {type(exc).__name__}: {_one_line(exc)}\n")
-        return EXIT_FAILED
-    return EXIT_OK if status is None else int(status)
+    with _sigterm_as_interrupt():
+        try:
+            clean_stale_fmu_folders()
+            return _run(args)
+        except Terminated:
+            sys.stderr.write(f"{prog}: terminated\n")
+            return EXIT_TERMINATED
+        except KeyboardInterrupt:
+            sys.stderr.write(f"{prog}: interrupted\n")
+            return EXIT_INTERRUPTED
+        except (DmedaError, ValueError, OSError) as exc:
+            if verbose:
+                traceback.print_exc()
+            sys.stderr.write(f"{prog}: error: {_one_line(exc)}\n")
+            return EXIT_USAGE if is_input_error(exc) else EXIT_FAILED
+        except RecursionError as exc:
+            if verbose:
+                traceback.print_exc()
+            sys.stderr.write(f"{prog}: error: input nested too deeply ({_one_line(exc)})\n")
+            return EXIT_USAGE
+        except MemoryError:
+            if verbose:
+                traceback.print_exc()
+            sys.stderr.write(f"{prog}: error: out of memory (a limit of dmeda_ctrl.limits may be too high)\n")
+            return EXIT_FAILED
+        except Exception as exc:  # noqa: BLE001 - last-resort report, one line unless -v
+            if verbose:
+                traceback.print_exc()
+            sys.stderr.write(f"{prog}: internal error: {type(exc).__name__}: {_one_line(exc)}\n")
+            return EXIT_FAILED
 
 
 if __name__ == "__main__":  # pragma: no cover

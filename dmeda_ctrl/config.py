@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from .errors import ConfigError
+from .io import read_text_file
 from .layout import Layout, layout
 from .options import (
     as_float_tuple,
@@ -301,12 +302,27 @@ _SECTIONS = {"robot": RobotParameters, "kinematic": KinematicGains, "dynamic": D
 
 
 def default_config() -> Config:
-    """The default configuration (paper parameters, recommended ESO)."""
+    """The default configuration (paper parameters, recommended ESO).
+
+    Returns
+    -------
+    Config
+    """
     return Config()
 
 
 def config_from_dict(data: Mapping[str, Any]) -> Config:
-    """Build a :class:`Config` from nested mappings (e.g. parsed TOML)."""
+    """Build a :class:`Config` from nested mappings (e.g. parsed TOML).
+
+    Parameters
+    ----------
+    data : mapping
+        Sections ``robot``, ``kinematic``, ``dynamic``, ``eso`` (each optional).
+
+    Returns
+    -------
+    Config
+    """
     if not isinstance(data, Mapping):
         raise ConfigError("configuration must be a table of sections")
     check_unknown(data, list(_SECTIONS), "configuration (top level)")
@@ -320,7 +336,17 @@ def config_from_dict(data: Mapping[str, Any]) -> Config:
 
 
 def config_to_dict(config: Config) -> dict[str, dict[str, Any]]:
-    """Nested plain-Python dict of *config* (tuples become lists)."""
+    """Nested plain-Python dict of *config* (tuples become lists).
+
+    Parameters
+    ----------
+    config : Config
+        The configuration.
+
+    Returns
+    -------
+    dict
+    """
     out: dict[str, dict[str, Any]] = {}
     for name in _SECTIONS:
         section = dataclasses.asdict(getattr(config, name))
@@ -341,7 +367,17 @@ def _toml_value(value: Any) -> str:
 
 
 def config_to_toml(config: Config) -> str:
-    """Serialise *config* to TOML text that :func:`load_config` reads back unchanged."""
+    """Serialise *config* to TOML text that :func:`load_config` reads back unchanged.
+
+    Parameters
+    ----------
+    config : Config
+        The configuration.
+
+    Returns
+    -------
+    str
+    """
     lines: list[str] = []
     for name, section in config_to_dict(config).items():
         lines.append(f"[{name}]")
@@ -351,22 +387,36 @@ def config_to_toml(config: Config) -> str:
 
 
 def load_config(path: str | os.PathLike[str]) -> Config:
-    """Read a TOML configuration file.
+    """Read a TOML configuration file (a regular UTF-8 file within the ``input_bytes`` limit).
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+
+    Returns
+    -------
+    Config
 
     Raises
     ------
     ConfigError
-        The file cannot be parsed, has unknown sections/keys or invalid values.
+        The file is not a regular file, too large, not UTF-8 text, not valid TOML (also when
+        nested too deeply), or has unknown sections/keys or invalid values; the message
+        names the file.
     FileNotFoundError
         The file does not exist.
     """
     p = Path(path)
-    if not p.is_file():
+    if not os.path.lexists(p):
         raise FileNotFoundError(f"configuration file not found: {p}")
+    text = read_text_file(p, "configuration file", error=ConfigError)
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{p}: invalid TOML: nested too deeply") from None
     try:
         return config_from_dict(data)
     except ConfigError as exc:

@@ -16,6 +16,7 @@ __all__ = [
     "ModelError",
     "AnalysisError",
     "OutputPathError",
+    "OutputWriteError",
     "LimitError",
     "PlanningError",
     "SimulationError",
@@ -53,6 +54,22 @@ class AnalysisError(DmedaError, ValueError):
 
 class OutputPathError(DmedaError, ValueError):
     """An output path may not be written (user data, the current folder, one of the inputs)."""
+
+
+class OutputWriteError(DmedaError, OSError):
+    """Writing an output failed for a reason other than the path (disk full, I/O error): exit 1.
+
+    Parameters
+    ----------
+    message : str
+        One line naming the user's path (never a temporary).
+    errno : int, optional
+        The operating system's error number.
+    """
+
+    def __init__(self, message: str, errno: int | None = None) -> None:
+        super().__init__(message)
+        self.errno = errno
 
 
 class LimitError(DmedaError, ValueError):
@@ -97,5 +114,18 @@ class BenchmarkError(DmedaError, RuntimeError):
 
 
 def is_input_error(exc: BaseException) -> bool:
-    """Return True when *exc* signals bad user input (CLI exit status 2)."""
-    return isinstance(exc, (ValueError, FileNotFoundError, IsADirectoryError, PermissionError))
+    """Return True when *exc* signals bad user input (CLI exit status 2).
+
+    Parameters
+    ----------
+    exc : BaseException
+        The error.
+
+    Returns
+    -------
+    bool
+        ``ValueError`` (every typed input error) and the file errors that mean a wrong path.
+    """
+    return isinstance(
+        exc, (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError)
+    )

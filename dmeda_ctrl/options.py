@@ -12,7 +12,7 @@ import dataclasses
 import difflib
 import math
 from collections.abc import Iterable, Mapping
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 import numpy as np
 
@@ -37,7 +37,17 @@ T = TypeVar("T")
 
 
 def field_names(cls: type) -> list[str]:
-    """Names of the init fields of dataclass *cls*."""
+    """Names of the init fields of dataclass *cls*.
+
+    Parameters
+    ----------
+    cls : type
+        A dataclass.
+
+    Returns
+    -------
+    list of str
+    """
     return [f.name for f in dataclasses.fields(cls) if f.init]
 
 
@@ -66,7 +76,23 @@ def from_mapping(
 ) -> T:
     """Build dataclass *cls* from *mapping* plus keyword *overrides*.
 
-    Unknown keys raise :class:`ConfigError` naming the valid fields.
+    Unknown keys raise :class:`ConfigError` naming the valid fields (with a "did you mean").
+
+    Parameters
+    ----------
+    cls : type
+        The option dataclass.
+    mapping : mapping, optional
+        Values by field name (a TOML table, CLI ``key=value`` pairs...).
+    where : str, optional
+        Where the values come from, for messages (default: the class name).
+    **overrides
+        More values; they win over *mapping*.
+
+    Returns
+    -------
+    object
+        An instance of *cls*.
     """
     data = dict(mapping or {})
     data.update(overrides)
@@ -78,9 +104,22 @@ def from_mapping(
 
 
 def replace(obj: T, **changes: Any) -> T:
-    """Like :func:`dataclasses.replace` but with the unknown-name check."""
+    """Like :func:`dataclasses.replace` but with the unknown-name check.
+
+    Parameters
+    ----------
+    obj : dataclass instance
+        The options to change.
+    **changes
+        New field values.
+
+    Returns
+    -------
+    object
+        A new instance of the same class.
+    """
     check_unknown(changes, field_names(type(obj)), type(obj).__name__)
-    return dataclasses.replace(obj, **changes)
+    return cast(T, dataclasses.replace(cast(Any, obj), **changes))
 
 
 def _as_float(name: str, value: Any, error: type[Exception] = ConfigError) -> float:

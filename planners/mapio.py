@@ -11,19 +11,27 @@ Formats (DESIGN.md §9):
   ``bucket map width height start_x start_y goal_x goal_y optimal_length``.
 
 Every malformed input raises :class:`~dmeda_ctrl.errors.MapError` with one line naming
-the file and, for text formats, the line number.
+the file and, for text formats, the line number.  Inputs are bounded before anything is
+decoded: only regular files up to the ``input_bytes`` limit are read
+(:func:`dmeda_ctrl.io.read_bytes_file`), and a map's cell count — from the ``.map`` header,
+the ``.npy`` header or the image header — is checked against the ``cells`` limit
+(:class:`~dmeda_ctrl.errors.LimitError`, raised with ``DMEDA_MAX_CELLS``) before its cells
+are allocated.  Scenario lines are validated against the map they are run on.
 """
 
 from __future__ import annotations
 
+import io
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from dmeda_ctrl.errors import MapError
-from dmeda_ctrl.io import atomic_path, atomic_write_text
+from dmeda_ctrl.errors import LimitError, MapError
+from dmeda_ctrl.io import atomic_path, atomic_write_text, read_bytes_file, read_text_file
+from dmeda_ctrl.limits import check_limit
 
 from .grid import GridMap, grid_map
 
@@ -48,11 +56,14 @@ TEXT_FREE = frozenset(".")
 TEXT_BLOCKED = frozenset("#@")
 
 
-def _read_text(path: Path) -> str:
-    try:
-        return path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise MapError(f"{path}: not a text file (cannot decode as UTF-8)") from None
+def _read_text(path: Path, what: str = "map file") -> str:
+    return read_text_file(path, what, error=MapError)
+
+
+def _check_cells(shape: tuple[int, ...], where: str) -> None:
+    check_limit(
+        "cells", math.prod(int(n) for n in shape), f"{where} ({' x '.join(str(n) for n in shape)} cells)"
+    )
 
 
 def _rows_to_array(
@@ -63,6 +74,7 @@ def _rows_to_array(
     width = len(rows[0][1])
     if width == 0:
         raise MapError(f"{where}: empty map (first row has no cells)")
+    _check_cells((len(rows), width), where)
     arr = np.zeros((len(rows), width), dtype=bool)
     for r, (lineno, text) in enumerate(rows):
         if len(text) != width:
@@ -147,6 +159,7 @@ def parse_movingai_map(text: str, where: str = "Moving AI map") -> np.ndarray:
         raise MapError(f"{where}: height/width must be integers") from None
     if height <= 0 or width <= 0:
         raise MapError(f"{where}: empty map (height {height}, width {width})")
+    _check_cells((height, width), where)
     body = lines[body_start:]
     while body and not body[-1].strip():
         body.pop()
@@ -209,12 +222,27 @@ def read_npy_map(path: str | os.PathLike[str]) -> GridMap:
         The map.
     """
     p = Path(path)
+    buf = io.BytesIO(read_bytes_file(p, "map file", error=MapError))
     try:
-        arr = np.load(p, allow_pickle=False)
-    except ValueError as exc:
-        raise MapError(f"{p}: not a plain .npy array ({exc})") from None
-    if arr.ndim not in (2, 3):
-        raise MapError(f"{p}: .npy map must be 2-D or 3-D, got shape {arr.shape}")
+        version = np.lib.format.read_magic(buf)
+        if version == (1, 0):
+            shape, _fortran, dtype = np.lib.format.read_array_header_1_0(buf)
+        elif version == (2, 0):
+            shape, _fortran, dtype = np.lib.format.read_array_header_2_0(buf)
+        else:
+            raise ValueError(f"unsupported .npy format version {version}")
+    except (ValueError, OSError, SyntaxError) as exc:
+        raise MapError(f"{p}: not a plain .npy array ({' '.join(str(exc).split())})") from None
+    if len(shape) not in (2, 3):
+        raise MapError(f"{p}: .npy map must be 2-D or 3-D, got shape {shape}")
+    if dtype.kind not in "biuf":
+        raise MapError(f"{p}: .npy map must hold numbers or booleans, got dtype {dtype}")
+    _check_cells(shape, str(p))
+    buf.seek(0)
+    try:
+        arr = np.load(buf, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise MapError(f"{p}: not a plain .npy array ({' '.join(str(exc).split())})") from None
     return grid_map(arr, name=p.name)
 
 
@@ -236,11 +264,25 @@ def read_image_map(path: str | os.PathLike[str], threshold: int = 128) -> GridMa
     from PIL import Image, UnidentifiedImageError
 
     p = Path(path)
+    data = read_bytes_file(p, "map file", error=MapError)
+    pillow_limit = Image.MAX_IMAGE_PIXELS
     try:
-        with Image.open(p) as img:
+        # the cells limit decides (checked on the header below): pillow's own bomb check is off
+        Image.MAX_IMAGE_PIXELS = None
+        with Image.open(io.BytesIO(data)) as img:
+            width, height = img.size
+            _check_cells((height, width), str(p))
             grey = np.asarray(img.convert("L"))
+    except LimitError:
+        raise
     except UnidentifiedImageError:
         raise MapError(f"{p}: not an image pillow can read") from None
+    except MemoryError:
+        raise LimitError(f"{p}: not enough memory to decode the image (set DMEDA_MAX_CELLS lower)") from None
+    except (OSError, ValueError, SyntaxError) as exc:
+        raise MapError(f"{p}: cannot decode the image ({' '.join(str(exc).split())})") from None
+    finally:
+        Image.MAX_IMAGE_PIXELS = pillow_limit
     if grey.size == 0:
         raise MapError(f"{p}: empty image")
     return GridMap(grey < threshold, name=p.name)
@@ -375,23 +417,70 @@ class ScenarioProblem:
         return self.optimal_length == 0 and self.start != self.goal
 
 
-def read_scenario(path: str | os.PathLike[str]) -> list[ScenarioProblem]:
-    """Read a Moving AI scenario file (``version 1``; fields tab- or space-separated).
+def _scenario_line(
+    p: Path, lineno: int, line: str, map_name: str | None, shape: tuple[int, ...] | None
+) -> ScenarioProblem:
+    """Parse and validate one scenario line (``lineno`` is 1-based)."""
+    where = f"{p}, line {lineno}"
+    fields = line.split("\t") if "\t" in line else line.split()
+    fields = [f.strip() for f in fields]
+    if len(fields) != 9:
+        raise MapError(
+            f"{where}: expected 9 fields (bucket map width height sx sy gx gy optimal_length), got {len(fields)}"
+        )
+    try:
+        bucket, width, height, sx, sy, gx, gy = (int(fields[j]) for j in (0, 2, 3, 4, 5, 6, 7))
+        opt = float(fields[8])
+    except ValueError:
+        raise MapError(f"{where}: non-numeric field in {line.strip()!r}") from None
+    if not math.isfinite(opt) or opt < 0:
+        raise MapError(f"{where}: optimal length must be finite and >= 0, got {fields[8]!r}")
+    if width < 1 or height < 1:
+        raise MapError(f"{where}: map width and height must be >= 1, got {width} x {height}")
+    for name, (x, y) in (("start", (sx, sy)), ("goal", (gx, gy))):
+        if not (0 <= x < width and 0 <= y < height):
+            raise MapError(f"{where}: {name} ({x}, {y}) lies outside the {width} x {height} map")
+    if map_name is not None and Path(fields[1]).name != Path(map_name).name:
+        raise MapError(f"{where}: the line is for map {fields[1]!r}, not {Path(map_name).name!r}")
+    if shape is not None and tuple(shape) != (height, width):
+        raise MapError(
+            f"{where}: the line is for a {width} x {height} map, the map is "
+            f"{' x '.join(str(n) for n in reversed(tuple(shape)))}"
+        )
+    return ScenarioProblem(bucket, fields[1], width, height, (sx, sy), (gx, gy), opt, lineno)
+
+
+def read_scenario(
+    path: str | os.PathLike[str], map_name: str | None = None, shape: tuple[int, ...] | None = None
+) -> list[ScenarioProblem]:
+    """Read and validate a Moving AI scenario file (``version 1``; fields tab- or space-separated).
 
     Parameters
     ----------
-    path : str | os.PathLike[str]
-        Moving AI ``.scen`` file.
+    path : path-like
+        The ``.scen`` file (a regular file within the ``input_bytes`` limit).
+    map_name : str, optional
+        The map the problems will run on: every line must name it (compared by file name).
+    shape : tuple of int, optional
+        ``(height, width)`` of that map: every line's width and height must match.
 
     Returns
     -------
-    list[ScenarioProblem]
-        One problem per scenario line.
+    list of ScenarioProblem
+
+    Raises
+    ------
+    MapError
+        With the line number: wrong field count, non-numeric fields, a negative, infinite or
+        NaN optimal length, a start/goal outside the line's map, another map's name or size.
+    LimitError
+        More lines than the ``batch`` limit.
     """
     p = Path(path)
     if not p.exists():
         raise MapError(f"scenario file not found: {p}")
-    lines = _read_text(p).splitlines()
+    lines = _read_text(p, "scenario file").splitlines()
+    check_limit("batch", len(lines), f"scenario file {str(p)!r} ({len(lines)} lines)")
     out: list[ScenarioProblem] = []
     start = 0
     if lines and lines[0].split()[:1] == ["version"]:
@@ -400,22 +489,8 @@ def read_scenario(path: str | os.PathLike[str]) -> list[ScenarioProblem]:
             raise MapError(f"{p}, line 1: unsupported scenario version {' '.join(version)!r}")
         start = 1
     for i in range(start, len(lines)):
-        line = lines[i]
-        if not line.strip():
-            continue
-        fields = line.split("\t") if "\t" in line else line.split()
-        fields = [f.strip() for f in fields]
-        if len(fields) != 9:
-            raise MapError(
-                f"{p}, line {i + 1}: expected 9 fields (bucket map width height sx sy gx gy "
-                f"optimal_length), got {len(fields)}"
-            )
-        try:
-            bucket, width, height, sx, sy, gx, gy = (int(fields[j]) for j in (0, 2, 3, 4, 5, 6, 7))
-            opt = float(fields[8])
-        except ValueError:
-            raise MapError(f"{p}, line {i + 1}: non-numeric field in {line.strip()!r}") from None
-        out.append(ScenarioProblem(bucket, fields[1], width, height, (sx, sy), (gx, gy), opt, i + 1))
+        if lines[i].strip():
+            out.append(_scenario_line(p, i + 1, lines[i], map_name, shape))
     if not out:
         raise MapError(f"{p}: scenario file has no problems")
     return out

@@ -7,6 +7,8 @@ import json
 import numpy as np
 import pytest
 
+from dmeda_ctrl.cli import main
+
 
 def _json(proc):
     assert proc.returncode == 0, proc.stderr
@@ -52,13 +54,13 @@ def test_loop_margins(cli):
 @pytest.mark.parametrize(
     "args,match",
     [
-        (("observer", "--beta1", "-160", "--beta2", "110"), "beta1 must be > 0"),
+        (("observer", "--beta1", "-160", "--beta2", "110"), "argument --beta1: expected finite number > 0"),
         (("observer", "--sweep-bandwidth", "10:1:5"), "empty sweep range"),
-        (("kinematic", "--kx", "-1"), "kx must be > 0"),
+        (("kinematic", "--kx", "-1"), "argument --kx: expected finite number > 0"),
     ],
 )
-def test_bad_input_exits_2(cli, args, match):
-    proc = cli("analyse", *args)
-    assert proc.returncode == 2
-    assert match in proc.stderr and proc.stderr.count("\n") == 1
-    assert proc.stdout == ""
+def test_bad_input_exits_2(args, match, capsys):
+    assert main(["analyse", *args]) == 2
+    out, err = capsys.readouterr()
+    assert match in err and err.count("\n") == 1
+    assert out == ""

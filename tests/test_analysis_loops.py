@@ -8,7 +8,7 @@ import control
 import numpy as np
 import pytest
 
-from dmeda_ctrl.analysis.loops import analytic_velocity_loop, loop_analysis
+from dmeda_ctrl.analysis.loops import analytic_velocity_loop, loop_analysis, rhp_pole_count
 from dmeda_ctrl.config import ESOGains, default_config
 from dmeda_ctrl.errors import AnalysisError
 
@@ -79,7 +79,9 @@ def test_torque_cut_is_symmetric_and_outer_loop_reports_rhp_poles():
         assert a[k] == pytest.approx(b[k], rel=1e-8)
     full = loop_analysis(eso=ESOGains.paper(), outer_loop=True)
     assert full.stable
-    assert full.channel("omega").open_loop_rhp_poles >= 1  # yaw channel open: kinematic loop unstable
+    # yaw channel open, kinematic loop closed: heading and ESO integrators (poles at 0), no RHP
+    # pole (the +2.2 and +15 rad/s poles reported before were artefacts of the state reduction)
+    assert full.channel("omega").open_loop_rhp_poles == 0
 
 
 def test_loop_bad_requests():
@@ -89,3 +91,110 @@ def test_loop_bad_requests():
         loop_analysis().channel("x")
     with pytest.raises(AnalysisError, match="v_ref must be finite"):
         loop_analysis(v_ref=float("nan"))
+
+
+# --------------------------------------------------------------------------- RHP pole count
+def _clockwise_encirclements(L, rho: float = 5e-4, big: float = 1e6) -> int:
+    """Clockwise encirclements of -1 by L(s) on the Nyquist D-contour (argument principle).
+
+    The contour runs up the imaginary axis from -j·big to +j·big, passing the origin on a
+    half circle of radius *rho* to its right (poles within *rho* of 0 count as on the axis),
+    and closes through the right half plane (L is strictly proper: 1 + L -> 1 there).
+    """
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (L.A, L.B, L.C, L.D))
+    w = np.logspace(np.log10(rho), np.log10(big), 20000)
+    theta = np.linspace(-np.pi / 2, np.pi / 2, 4001)
+    s = np.concatenate([-1j * w[::-1], rho * np.exp(1j * theta), 1j * w])
+    eye = np.eye(A.shape[0])
+    F = np.array([1.0 + (C @ np.linalg.solve(si * eye - A, B) + D)[0, 0] for si in s])
+    turns = (np.unwrap(np.angle(F))[-1] - np.angle(F[0])) / (2 * np.pi)  # counter-clockwise
+    assert abs(turns - round(turns)) < 1e-3  # a closed, well-sampled curve
+    return -round(turns)
+
+
+@pytest.mark.parametrize("outer", [False, True])
+@pytest.mark.parametrize("coordinates", ["acceleration", "torque"])
+@pytest.mark.parametrize("eso", [None, ESOGains.paper()], ids=["recommended", "paper"])
+def test_rhp_pole_count_satisfies_the_nyquist_criterion(outer, coordinates, eso):
+    """P (open-loop RHP poles) must equal Z - N: Z the closed loop's RHP poles, N the clockwise
+    encirclements of -1 computed independently by the argument principle on L(jω).
+
+    The contour passes the origin at radius 5e-4: the poles within it (split integrators,
+    and with the torque cut and the kinematic loop closed a pair 2e-6 ± 1e-4j, 1e-8 of the
+    fastest pole off the axis) count as on the axis; a slow real pole at ±2e-3 rad/s of
+    that loop lies outside and is counted by both.
+    """
+    res = loop_analysis(eso=eso, outer_loop=outer, coordinates=coordinates)
+    for c in res.channels:
+        Z = int(np.sum(control.feedback(c.L).poles().real > 1e-6))
+        assert c.open_loop_rhp_poles == Z - _clockwise_encirclements(c.L), c.channel
+
+
+def test_split_double_integrator_is_not_an_rhp_pole():
+    """The issue's case: L_v has a double pole at 0 that rounding splits to about ±1e-6.
+
+    The naive count (real part > 1e-9) says 1; the loop has none (closed-form denominator
+    s²(s + β1)); python-control's Nyquist count of the paper loop agrees (N = 0, Z = 0).
+    """
+    import warnings
+
+    for eso in (None, ESOGains.paper()):
+        c = loop_analysis(eso=eso).channel("v")
+        ev = np.linalg.eigvals(c.L.A)
+        assert np.sort(np.abs(ev))[1] < 1e-5  # the double pole at 0, split by rounding
+        assert c.open_loop_rhp_poles == 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # python-control's own P counts the split pole
+        assert control.nyquist_response(c.L).count == 0  # paper gains
+
+
+@pytest.mark.parametrize("kf, beta1, beta2", [(100.0, 160.0, 110.0), (100.0, 40.0, 400.0), (3.0, 2e3, 1e6)])
+def test_rhp_count_of_the_closed_form_loop(kf, beta1, beta2):
+    """L(s) = (...)/(s² (s + β1)): no RHP pole, whatever the realisation rounding does."""
+    sys = control.ss(analytic_velocity_loop(kf, beta1, beta2))
+    assert rhp_pole_count(sys.A) == 0
+    assert rhp_pole_count(np.diag([-1.0, 0.0, 0.0])) == 0
+
+
+def test_rhp_count_keeps_genuine_rhp_poles():
+    rng = np.random.default_rng(0)
+    V = rng.normal(size=(4, 4)) + 4 * np.eye(4)
+    for eig, expected in (
+        ([0.0, 0.0, -80.0, 1e-3], 1),  # a slow real RHP pole beside an exact double integrator
+        ([1.0, -1.0, -5.0, -6.0], 1),  # symmetric pair ±1: the mean is 0 but the modulus is not small
+        ([1e-7, -80.0, -90.0, -100.0], 0),  # growth 1e9 times slower than the fastest mode: marginal
+        ([1e-3, -80.0, -90.0, -100.0], 1),
+        ([2.0, 3.0, -1.0, -1.0], 2),
+        ([-1.0, -2.0, -3.0, -4.0], 0),
+    ):
+        A = V @ np.diag(eig) @ np.linalg.inv(V)
+        assert rhp_pole_count(A) == expected, eig
+    jordan = V @ (np.diag([0.0, 0.0, -80.0, -90.0]) + np.diag([1.0, 0.0, 0.0], 1)) @ np.linalg.inv(V)
+    assert np.linalg.eigvals(jordan).real.max() > 1e-12  # split by rounding
+    assert rhp_pole_count(jordan) == 0
+    assert rhp_pole_count(np.zeros((0, 0))) == 0 and rhp_pole_count(np.zeros((3, 3))) == 0
+
+
+@pytest.mark.parametrize("outer", [False, True])
+@pytest.mark.parametrize("coordinates", ["acceleration", "torque"])
+@pytest.mark.parametrize("eso", [None, ESOGains.paper()], ids=["recommended", "paper"])
+def test_reduced_loop_equals_the_full_realisation(monkeypatch, outer, coordinates, eso):
+    """Removing hidden states must not change L(jω) nor add poles.
+
+    Independent path: the same loop without the reduction (all 9 states).  Tolerance: relative
+    1e-9 for ω >= 1 rad/s (below, |L| ~ 1/ω³ amplifies rounding of both realisations), and
+    every pole of the reduced L within 1e-3·max(1, |p|) of a pole of the full realisation.
+    """
+    import dmeda_ctrl.analysis.loops as loops
+
+    reduced = loop_analysis(eso=eso, outer_loop=outer, coordinates=coordinates)
+    monkeypatch.setattr(loops, "_reduce", lambda sys, tol=1e-9: sys)
+    full = loop_analysis(eso=eso, outer_loop=outer, coordinates=coordinates)
+    w = np.logspace(0, 4, 30)
+    for r, f in zip(reduced.channels, full.channels):
+        a, b = (np.asarray(c.L(1j * w)).ravel() for c in (r, f))
+        np.testing.assert_allclose(a, b, rtol=1e-9)
+        poles_full = np.linalg.eigvals(f.L.A)
+        for p in np.linalg.eigvals(r.L.A):
+            assert np.abs(poles_full - p).min() <= 1e-3 * max(1.0, abs(p)), (r.channel, p)
+        assert np.all(control.feedback(r.L).poles().real < 0) == full.stable

@@ -10,7 +10,8 @@ from contextlib import redirect_stdout
 import pytest
 
 from dmeda_ctrl import __version__
-from dmeda_ctrl.cli import COMMANDS, emit, parse_point
+from dmeda_ctrl.cli import COMMANDS, emit, main, parse_point
+from dmeda_ctrl.io import JSON_SCHEMA
 
 
 def test_version(cli):
@@ -72,14 +73,18 @@ def test_missing_config_file_exit_2(cli, tmp_path):
     assert "Traceback" not in proc.stderr
 
 
-def test_emit_json_is_one_object():
+def test_emit_json_is_one_object_with_schema_and_versions():
     args = argparse.Namespace(json=True)
     buf = io.StringIO()
     with redirect_stdout(buf):
-        emit(args, {"a": 1.5, "nan": float("nan"), "t": (1, 2)})
+        emit(args, {"a": 1.5, "nan": float("nan"), "gm": float("inf"), "t": (1, 2)})
     out = buf.getvalue()
     assert out.count("\n") == 1
-    assert json.loads(out) == {"a": 1.5, "nan": None, "t": [1, 2]}
+    data = json.loads(out)
+    versions = data.pop("versions")
+    assert data == {"schema": JSON_SCHEMA, "a": 1.5, "nan": None, "gm": "inf", "t": [1, 2]}
+    assert versions["dmeda_ctrl"] == __version__
+    assert set(versions) >= {"casadi", "control", "fmpy", "numpy"}
 
 
 def test_emit_text_default():
@@ -114,3 +119,82 @@ def test_demo_unknown_stage(cli, tmp_path):
     assert proc.returncode == 2
     assert "unknown demo stage 'confg'" in proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_quiet_silences_progress(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "a"), "--stages", "config"]) == 0
+    assert "stage config" in capsys.readouterr().err
+    assert main(["--quiet", "demo", "--out", str(tmp_path / "b"), "--stages", "config"]) == 0
+    assert capsys.readouterr().err == ""
+    assert main(["demo", "-q", "--out", str(tmp_path / "c"), "--stages", "config"]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_main_returns_status_of_usage_errors_and_help(capsys):
+    assert main(["--version"]) == 0
+    assert main(["plan"]) == 2
+    assert "required" in capsys.readouterr().err
+
+
+def test_sigterm_is_handled_like_sigint_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    """SIGTERM during a run: exit 143, one line, the staged output is not committed."""
+    import os
+    import signal
+    import time
+
+    from dmeda_ctrl.commands import track
+    from dmeda_ctrl.io import atomic_write_text
+
+    def run(args):
+        atomic_write_text(args.csv, "partial")
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(10)  # interrupted by the handler
+        return 0
+
+    monkeypatch.setattr(track, "run", run)
+    before = signal.getsignal(signal.SIGTERM)
+    code = main(["track", "--csv", str(tmp_path / "x.csv")])
+    assert code == 143
+    assert capsys.readouterr().err.strip() == "dmeda track: terminated"
+    assert list(tmp_path.iterdir()) == []
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_sigint_exit_130(tmp_path, monkeypatch, capsys):
+    from dmeda_ctrl.commands import track
+
+    def run(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(track, "run", run)
+    assert main(["track", "--plot", str(tmp_path / "p.png")]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_failed_status_rolls_back_outputs(tmp_path, monkeypatch):
+    from dmeda_ctrl.commands import track
+    from dmeda_ctrl.io import atomic_write_text
+
+    def run(args):
+        atomic_write_text(args.csv, "garbage")
+        return 1
+
+    monkeypatch.setattr(track, "run", run)
+    assert main(["track", "--csv", str(tmp_path / "x.csv")]) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_stale_fmu_extractions_are_cleaned_by_the_next_run(tmp_path, monkeypatch):
+    import subprocess
+    import sys
+    import tempfile
+
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    (tmp_path / f"dmeda_fmu_{proc.pid}_x").mkdir()
+    assert main(["--version"]) == 0  # parsing only: nothing runs, nothing is cleaned
+    assert (tmp_path / f"dmeda_fmu_{proc.pid}_x").exists()
+    assert main(["demo", "--out", str(tmp_path / "o"), "--stages", "config", "-q"]) == 0
+    assert not (tmp_path / f"dmeda_fmu_{proc.pid}_x").exists()

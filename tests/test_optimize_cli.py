@@ -6,6 +6,8 @@ import json
 
 import pytest
 
+from dmeda_ctrl.cli import main
+
 
 def test_json_shape_and_budget(cli):
     proc = cli(
@@ -41,16 +43,17 @@ def test_text_output(cli):
     "args, message",
     [
         (["schwefel", "--dim", "3"], "did you mean 'schwefel12'"),
-        (["sphere", "--dim", "0"], "--dim must be >= 1"),
-        (["sphere", "--iterations", "0"], "--iterations must be >= 1"),
-        (["sphere", "--ants", "-2"], "--ants must be >= 1"),
+        (["sphere", "--dim", "0"], "argument --dim: expected positive integer, got '0'"),
+        (["sphere", "--iterations", "0"], "argument --iterations: expected positive integer"),
+        (["sphere", "--ants", "-2"], "argument --ants: expected positive integer, got '-2'"),
         (["sphere", "--algorithm", "cmaes2"], "unknown optimizer"),
-        (["sphere", "--dim", "x"], "invalid int value"),
+        (["sphere", "--dim", "x"], "argument --dim: expected positive integer, got 'x'"),
+        (["sphere", "--ants", "100000000"], "DMEDA_MAX_POPULATION"),
     ],
 )
-def test_bad_input_exit_2_one_line(cli, args, message):
-    proc = cli("optimize", *args)
-    assert proc.returncode == 2
-    assert message in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1
-    assert proc.stdout == ""
+def test_bad_input_exit_2_one_line(args, message, capsys):
+    assert main(["optimize", *args]) == 2
+    out, err = capsys.readouterr()
+    assert message in err
+    assert len(err.strip().splitlines()) == 1
+    assert out == ""

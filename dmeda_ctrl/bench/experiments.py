@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.io import atomic_directory
+from dmeda_ctrl.io import check_output_directory, output_directory
 from dmeda_ctrl.registry import Registry
 
 from . import exp_control, exp_planning
@@ -20,7 +20,17 @@ __all__ = ["EXPERIMENTS", "ALL", "table2", "run_bench", "BenchRun"]
 
 
 def table2(ctx: BenchContext) -> ExperimentResult:
-    """Table 2: control rows (5 controller columns) + planning rows (planner columns)."""
+    """Table 2: control rows (5 controller columns) + planning rows (planner columns).
+
+    Parameters
+    ----------
+    ctx : BenchContext
+        Budgets, seed and executor of the run.
+
+    Returns
+    -------
+    ExperimentResult
+    """
     crow, craw, cnotes = exp_control.table2_control(ctx)
     prow, ptim, praw, pnotes = exp_planning.table2_planning(ctx)
     res = ExperimentResult(
@@ -113,7 +123,12 @@ class BenchRun:
         self.settings = settings
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON summary (for ``--json``)."""
+        """JSON summary (for ``--json``).
+
+        Returns
+        -------
+        dict
+        """
         return {
             "out": str(self.out),
             "seconds": self.seconds,
@@ -138,7 +153,8 @@ def run_bench(
     runs: int | None = None,
     seed: int = 0,
     executor: Executor | None = None,
-    progress=None,
+    progress: Callable[[str], None] | None = None,
+    force: bool = False,
 ) -> BenchRun:
     """Run *experiments* and write the report folder *out* atomically.
 
@@ -147,13 +163,25 @@ def run_bench(
     experiments : sequence of str
         Names from :data:`EXPERIMENTS` (or ``"all"``).
     out : path
-        Output folder (replaced as a whole when everything succeeded).
+        Output folder: new or empty, or earlier dmeda output (replaced only with *force*);
+        written as a whole when everything succeeded.
     quick, runs, seed
         Tiny budgets / repeats override / master seed.
     executor : Executor, optional
         Where tasks run (default: serial in this process).
     progress : callable, optional
         ``progress(name)`` called before each experiment.
+    force : bool
+        Replace *out* if it holds earlier dmeda output.
+
+    Returns
+    -------
+    BenchRun
+
+    Raises
+    ------
+    OutputPathError
+        *out* may not be written (checked before any experiment runs).
     """
     names: list[str] = []
     for e in experiments:
@@ -163,7 +191,8 @@ def run_bench(
                 names.append(n)
     if runs is not None and (isinstance(runs, bool) or not isinstance(runs, int) or runs < 2):
         raise ConfigError(f"--runs must be an integer >= 2, got {runs!r}")
-    settings = {
+    final = check_output_directory(out, force)
+    settings: dict[str, Any] = {
         "experiments": names,
         "quick": quick,
         "runs": runs,
@@ -173,7 +202,7 @@ def run_bench(
     }
     t0 = time.perf_counter()
     results = []
-    with atomic_directory(out) as tmp:
+    with output_directory(out, "dmeda bench", force=force, meta={"experiments": names}) as tmp:
         ctx = BenchContext(
             out=Path(tmp), quick=quick, runs=runs, seed=seed, executor=executor, workers=settings["workers"]
         )
@@ -186,4 +215,4 @@ def run_bench(
             results.append(res)
         seconds = time.perf_counter() - t0
         write_report(Path(tmp), results, settings, seconds)
-    return BenchRun(Path(out), results, seconds, settings)
+    return BenchRun(final, results, seconds, settings)

@@ -13,6 +13,16 @@ __all__ = ["config_from_args"]
 
 
 def config_from_args(args: argparse.Namespace) -> Config:
-    """The :class:`~dmeda_ctrl.config.Config` selected by ``--config`` (default if absent)."""
+    """The :class:`~dmeda_ctrl.config.Config` selected by ``--config`` (default if absent).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments.
+
+    Returns
+    -------
+    Config
+    """
     path = getattr(args, "config", None)
     return load_config(path) if path else default_config()

@@ -14,7 +14,11 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from ..cli import add_input_file, finite_float, positive_float
+
 HELP = "linear analysis: ESO gain study, kinematic error model, velocity-loop margins"
+
+__all__ = ["HELP", "add_arguments", "run"]
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -23,6 +27,10 @@ def _common(parser: argparse.ArgumentParser) -> None:
         "-v", "--verbose", action="store_true", default=argparse.SUPPRESS, help="show tracebacks"
     )
     parser.add_argument(
+        "-q", "--quiet", action="store_true", default=argparse.SUPPRESS, help="no information on stderr"
+    )
+    add_input_file(
+        parser,
         "--config",
         metavar="FILE",
         default=argparse.SUPPRESS,
@@ -31,6 +39,13 @@ def _common(parser: argparse.ArgumentParser) -> None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Sub-commands and options of ``dmeda analyse``.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     from ..cli import ArgumentParser
 
     sub = parser.add_subparsers(dest="analysis", metavar="ANALYSIS", parser_class=ArgumentParser)
@@ -42,16 +57,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         description="Analyse one ESO gain choice (default: the configuration's) or sweep the "
         "bandwidth parameterisation beta1 = 2 w, beta2 = w^2.",
     )
-    p.add_argument("--beta1", type=float, help="velocity-estimate gain beta1 [1/s]")
-    p.add_argument("--beta2", type=float, help="disturbance-estimate gain beta2 [1/s^2]")
+    p.add_argument("--beta1", type=positive_float, help="velocity-estimate gain beta1 [1/s]")
+    p.add_argument("--beta2", type=positive_float, help="disturbance-estimate gain beta2 [1/s^2]")
     p.add_argument(
-        "--bandwidth", type=float, help="observer bandwidth w_o [rad/s] (beta1 = 2 w_o, beta2 = w_o^2)"
+        "--bandwidth",
+        type=positive_float,
+        help="observer bandwidth w_o [rad/s] (beta1 = 2 w_o, beta2 = w_o^2)",
     )
-    p.add_argument("--alpha", type=float, default=None, help="fal exponent in (0, 1] (1 = linear ESO)")
-    p.add_argument("--delta", type=float, default=None, help="fal linear-zone half width > 0")
+    p.add_argument(
+        "--alpha", type=positive_float, default=None, help="fal exponent in (0, 1] (1 = linear ESO)"
+    )
+    p.add_argument("--delta", type=positive_float, default=None, help="fal linear-zone half width > 0")
     p.add_argument(
         "--sample-time",
-        type=float,
+        type=positive_float,
         default=None,
         help="also check the forward-Euler discretisation with this step [s]",
     )
@@ -65,7 +84,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="also run the nonlinear square-wave scenario (300 s closed-loop simulation)",
     )
-    p.add_argument("--duration", type=float, default=300.0, help="square-wave simulation length [s]")
+    p.add_argument("--duration", type=positive_float, default=300.0, help="square-wave simulation length [s]")
     _common(p)
     p.set_defaults(_analysis=_observer)
 
@@ -75,11 +94,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         description="Linearise the Kanayama law + unicycle in error coordinates at constant "
         "reference velocities (omega-ref 0: straight line).",
     )
-    p.add_argument("--v-ref", type=float, default=0.5, help="reference speed v_r [m/s] (default 0.5)")
-    p.add_argument("--omega-ref", type=float, default=0.0, help="reference yaw rate w_r [rad/s] (default 0)")
-    p.add_argument("--kx", type=float, default=None, help="longitudinal gain k_x")
-    p.add_argument("--ky", type=float, default=None, help="lateral gain k_y")
-    p.add_argument("--ktheta", type=float, default=None, help="heading gain k_theta")
+    p.add_argument("--v-ref", type=finite_float, default=0.5, help="reference speed v_r [m/s] (default 0.5)")
+    p.add_argument(
+        "--omega-ref", type=finite_float, default=0.0, help="reference yaw rate w_r [rad/s] (default 0)"
+    )
+    p.add_argument("--kx", type=positive_float, default=None, help="longitudinal gain k_x")
+    p.add_argument("--ky", type=positive_float, default=None, help="lateral gain k_y")
+    p.add_argument("--ktheta", type=positive_float, default=None, help="heading gain k_theta")
     _common(p)
     p.set_defaults(_analysis=_kinematic)
 
@@ -88,17 +109,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="velocity loops broken at the plant input: margins, Ms, Mt, bandwidths",
         description="Loop-at-a-time analysis of the DME-DA velocity loops on the straight line.",
     )
-    p.add_argument("--v-ref", type=float, default=0.5, help="reference speed v_r [m/s] (default 0.5)")
-    p.add_argument("--omega-ref", type=float, default=0.0, help="reference yaw rate [rad/s] (default 0)")
+    p.add_argument("--v-ref", type=finite_float, default=0.5, help="reference speed v_r [m/s] (default 0.5)")
+    p.add_argument(
+        "--omega-ref", type=finite_float, default=0.0, help="reference yaw rate [rad/s] (default 0)"
+    )
     p.add_argument(
         "--eso",
         choices=("paper", "recommended", "config"),
         default="config",
         help="observer gains (default: the configuration's)",
     )
-    p.add_argument("--eso-beta1", type=float, help="explicit beta1 (with --eso-beta2)")
-    p.add_argument("--eso-beta2", type=float, help="explicit beta2 (with --eso-beta1)")
-    p.add_argument("--eso-bandwidth", type=float, help="explicit observer bandwidth w_o [rad/s]")
+    p.add_argument("--eso-beta1", type=positive_float, help="explicit beta1 (with --eso-beta2)")
+    p.add_argument("--eso-beta2", type=positive_float, help="explicit beta2 (with --eso-beta1)")
+    p.add_argument("--eso-bandwidth", type=positive_float, help="explicit observer bandwidth w_o [rad/s]")
     p.add_argument(
         "--coordinates",
         choices=("acceleration", "torque"),
@@ -154,7 +177,7 @@ def _observer(args: argparse.Namespace, config: Any) -> None:
             from ..errors import AnalysisError
 
             raise AnalysisError("--sweep-bandwidth cannot be combined with --beta1/--beta2/--bandwidth")
-        values = parse_sweep_range(args.sweep_bandwidth)
+        values = [float(w) for w in parse_sweep_range(args.sweep_bandwidth)]
         sweep = observer_sweep(
             values,
             alpha=config.eso.alpha if args.alpha is None else args.alpha,
@@ -277,6 +300,18 @@ def _loop(args: argparse.Namespace, config: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the selected analysis and report it.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments.
+
+    Returns
+    -------
+    int
+        Exit status 0.
+    """
     from . import config_from_args
 
     config = config_from_args(args)

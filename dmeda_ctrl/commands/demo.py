@@ -3,18 +3,25 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
-from ..cli import emit
+from ..cli import add_output_folder, emit, info, nonnegative_int
 from . import config_from_args
 
 HELP = "run the whole pipeline end to end and write its results into a folder"
 
+__all__ = ["HELP", "add_arguments", "run"]
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``dmeda demo``."""
-    parser.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced atomically)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    """Options of ``dmeda demo``.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
+    add_output_folder(parser, "output folder: new or empty (or earlier dmeda output with --force)")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="random seed (default 0)")
     parser.add_argument("--quick", action="store_true", help="small budgets for a fast run")
     parser.add_argument(
         "--stages", metavar="LIST", default=None, help="comma-separated subset of stages to run"
@@ -23,15 +30,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    """Run :func:`dmeda_ctrl.demo.run_demo` and report where the results are."""
+    """Run :func:`dmeda_ctrl.demo.run_demo` and report where the results are.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments.
+    """
     from ..demo import headline, run_demo
 
     stages = [s.strip() for s in args.stages.split(",")] if args.stages else None
-    quiet = args.json
 
     def progress(name: str) -> None:
-        if not quiet:
-            sys.stderr.write(f"dmeda demo: stage {name} ...\n")
+        info(args, f"dmeda demo: stage {name} ...")
 
     result = run_demo(
         args.out,
@@ -40,6 +51,7 @@ def run(args: argparse.Namespace) -> None:
         config=config_from_args(args),
         stages=stages,
         progress=progress,
+        force=args.force,
     )
 
     def text() -> str:

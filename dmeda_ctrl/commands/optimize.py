@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import argparse
 
+from ..cli import nonnegative_int, positive_int
+from ..errors import ConfigError
+
 HELP = "minimise a continuous test function (paper Table 1 / Fig. 7) with DE-MMACO or a baseline"
 
 ALGORITHM_CHOICES = ("de-mmaco", "acor", "iaco", "pso", "ga", "pso-ga", "scipy-de", "cma-es", "random-search")
@@ -18,17 +21,23 @@ __all__ = ["HELP", "add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``dmeda optimize``."""
+    """Options of ``dmeda optimize``.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     parser.add_argument(
         "function",
         metavar="FUNCTION",
         help="schwefel12, quartic, bent_cigar, discus, sphere, rastrigin, rosenbrock, ackley",
     )
-    parser.add_argument("--dim", type=int, default=30, help="dimension D (default 30)")
-    parser.add_argument("--iterations", type=int, default=500, help="iterations N (default 500)")
+    parser.add_argument("--dim", type=positive_int, default=30, help="dimension D (default 30)")
+    parser.add_argument("--iterations", type=positive_int, default=500, help="iterations N (default 500)")
     parser.add_argument(
         "--ants",
-        type=int,
+        type=positive_int,
         default=50,
         help="ants / individuals per iteration M (default 50); budget = N x M evaluations",
     )
@@ -38,23 +47,41 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help=f"one of {', '.join(ALGORITHM_CHOICES)} (default de-mmaco)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="random seed (default 0)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run one optimisation and report it."""
-    from ..bench.continuous import protocol_options
-    from ..cli import emit
-    from ..errors import ConfigError
-    from ..optim import Termination, optimizer, problem
+def _check_args(args: argparse.Namespace) -> None:
+    """Every size checked against its limit before anything is allocated."""
+    from ..limits import check_limit
 
     for name in ("dim", "iterations", "ants"):
         value = getattr(args, name)
         if value < 1:
             raise ConfigError(f"--{name} must be >= 1, got {value}")
-    if args.seed < 0:
-        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
+    check_limit("population", args.dim, f"--dim {args.dim}")
+    check_limit("population", args.ants * args.dim, f"--ants {args.ants} in --dim {args.dim}")
+    check_limit("batch", args.iterations, f"--iterations {args.iterations} (one history entry each)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run one optimisation and report it.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments.
+
+    Returns
+    -------
+    int
+        Exit status 0.
+    """
+    from ..bench.continuous import protocol_options
+    from ..cli import emit
+    from ..optim import Termination, optimizer, problem
+
+    _check_args(args)
     prob = problem(args.function, args.dim)
     opt = optimizer(args.algorithm, protocol_options(args.algorithm, args.ants))
     budget = args.iterations * args.ants

@@ -4,12 +4,24 @@ from __future__ import annotations
 
 import argparse
 
+from ..cli import add_output_folder
+
 HELP = "write the self-contained HTML analysis report (stability, margins, observer gain study)"
+
+__all__ = ["HELP", "add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--out", required=True, metavar="DIR", help="output folder (report.html, summary.json)"
+    """Options of ``dmeda report``.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
+    add_output_folder(
+        parser,
+        "output folder for report.html, summary.json (new or empty, or earlier dmeda output with --force)",
     )
     parser.add_argument(
         "--eso",
@@ -30,6 +42,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Write the report and print where it is.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments.
+
+    Returns
+    -------
+    int
+        Exit status 0.
+    """
     from ..analysis.report import write_report
     from ..cli import emit
     from . import config_from_args
@@ -43,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
         png=args.png,
         svg=args.svg,
         simulate_square=not args.no_simulation,
+        force=args.force,
     )
     s = res.summary
     payload = {

@@ -14,7 +14,9 @@ import dataclasses
 import math
 import time
 
+from ..cli import add_input_file, add_output_file, nonnegative_int
 from ..errors import ConfigError
+from ..limits import check_limit
 
 HELP = "simulate closed-loop trajectory tracking (DME-DA or a baseline) and report the errors"
 
@@ -22,8 +24,15 @@ _DEFAULT_DURATION = 30.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``dmeda track`` (DESIGN.md §9)."""
-    parser.add_argument(
+    """Options of ``dmeda track``.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
+    add_input_file(
+        parser,
         "--reference",
         default="circle",
         metavar="line|circle|PATH.json",
@@ -103,11 +112,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="rk4",
         help="rk4: compiled fixed step (fast, default); cvodes: adaptive (accurate)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the measurement noise (default 0)")
     parser.add_argument(
-        "--plot", metavar="FILE", default=None, help="write the tracking figure (PNG/SVG/PDF)"
+        "--seed", type=nonnegative_int, default=0, help="seed of the measurement noise (default 0)"
     )
-    parser.add_argument("--csv", metavar="FILE", default=None, help="write the time series as CSV")
+    add_output_file(
+        parser, "--plot", metavar="FILE", default=None, help="write the tracking figure (PNG/SVG/PDF)"
+    )
+    add_output_file(parser, "--csv", metavar="FILE", default=None, help="write the time series as CSV")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -120,7 +131,19 @@ def _finite(name: str, value: float | None, low: float | None = None, strict: bo
         raise ConfigError(f"{name} must be {'>' if strict else '>='} {low:g}, got {value!r}")
 
 
+def _reference_duration(spec: str) -> float | None:
+    """Duration of a reference file (``None`` for a built-in reference or a missing file)."""
+    import os
+
+    if spec in ("line", "circle") or not os.path.exists(spec):
+        return None
+    from ..reference_table import ReferenceTable
+
+    return ReferenceTable.load(spec).duration
+
+
 def _check_args(args: argparse.Namespace) -> None:
+    """Refuse bad or inconsistent options, and runs over the sample limit, before any work."""
     _finite("--duration", args.duration, 0.0, strict=True)
     _finite("--noise", args.noise, 0.0)
     _finite("--delay", args.delay, 0.0)
@@ -136,6 +159,18 @@ def _check_args(args: argparse.Namespace) -> None:
         raise ConfigError("give either --eso-beta1/--eso-beta2 or --eso-bandwidth, not both")
     if args.noise > 0 and args.method == "cvodes":
         raise ConfigError("--noise needs --method rk4 (noise is sampled per fixed step)")
+    duration, what = args.duration, "" if args.duration is None else f"--duration {args.duration:g} s"
+    if duration is None:
+        duration, what = _reference_duration(str(args.reference)), "the reference's"
+    if duration is None:
+        duration, what = _DEFAULT_DURATION, "the default"
+    if args.duration is None:
+        what = f"{what} {duration:g} s"
+    if args.dt >= duration:
+        raise ConfigError(f"--dt {args.dt:g} s must be smaller than the simulated time ({what})")
+    if args.delay >= duration:
+        raise ConfigError(f"--delay {args.delay:g} s must be smaller than the simulated time ({what})")
+    check_limit("samples", duration / args.dt, f"{what} at --dt {args.dt:g} s")
 
 
 def _config(args: argparse.Namespace):

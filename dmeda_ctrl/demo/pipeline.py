@@ -1,7 +1,9 @@
 """The end-to-end demonstration pipeline behind ``dmeda demo``.
 
 The demo runs a list of *stages* (:data:`STAGES`) in order inside a temporary folder
-that replaces the output folder only when every stage succeeded.  A stage is a function
+that becomes the output folder only when every stage succeeded
+(:func:`dmeda_ctrl.io.output_directory`: a new or empty folder, or earlier dmeda output with
+``force``; never a folder holding other files).  A stage is a function
 ``stage(ctx: DemoContext) -> dict`` that writes its files under ``ctx.out`` and returns a
 summary; later stages read earlier summaries from ``ctx.results`` (e.g. the tracking
 stage tracks the trajectory the planning stage wrote).
@@ -17,7 +19,14 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.config import Config, config_to_toml, default_config
-from dmeda_ctrl.io import atomic_directory, atomic_write_text, dumps_json
+from dmeda_ctrl.io import (
+    JSON_SCHEMA,
+    atomic_write_text,
+    check_output_directory,
+    dumps_json,
+    output_directory,
+    versions,
+)
 from dmeda_ctrl.registry import Registry
 
 from .context import DemoContext, DemoResult
@@ -26,7 +35,18 @@ __all__ = ["STAGES", "HEADLINES", "run_demo", "config_stage", "headline"]
 
 
 def config_stage(ctx: DemoContext) -> dict[str, Any]:
-    """Write the configuration used by the run to ``config.toml``."""
+    """Write the configuration used by the run to ``config.toml``.
+
+    Parameters
+    ----------
+    ctx : DemoContext
+        The run's context.
+
+    Returns
+    -------
+    dict
+        ``{"files": ["config.toml"]}``.
+    """
     path = atomic_write_text(ctx.out / "config.toml", config_to_toml(ctx.config))
     return {"files": [path.name]}
 
@@ -55,7 +75,19 @@ HEADLINES: dict[str, str] = {
 
 
 def headline(name: str, summary: dict[str, Any]) -> str:
-    """The one-line summary of stage *name*, or ``""`` if its numbers are missing."""
+    """The one-line summary of stage *name*, or ``""`` if its numbers are missing.
+
+    Parameters
+    ----------
+    name : str
+        Stage name.
+    summary : dict
+        The stage's summary.
+
+    Returns
+    -------
+    str
+    """
     template = HEADLINES.get(name)
     if template is None:
         return ""
@@ -72,13 +104,15 @@ def run_demo(
     config: Config | None = None,
     stages: Sequence[str] | None = None,
     progress: Callable[[str], None] | None = None,
+    force: bool = False,
 ) -> DemoResult:
     """Run the demo pipeline and write everything into *out* atomically.
 
     Parameters
     ----------
     out : path
-        Output folder; replaced as a whole when the demo succeeds, untouched otherwise.
+        Output folder: new or empty, or earlier dmeda output (replaced only with *force*);
+        written as a whole when the demo succeeds, untouched otherwise.
     seed : int
         Seed of the single random generator of the run.
     quick : bool
@@ -89,12 +123,24 @@ def run_demo(
         Subset of :data:`STAGES` to run (in pipeline order); default all.
     progress : callable, optional
         Called with each stage name before it runs.
+    force : bool
+        Replace *out* if it holds earlier dmeda output.
+
+    Returns
+    -------
+    DemoResult
+
+    Raises
+    ------
+    OutputPathError
+        *out* may not be written (checked before any stage runs).
     """
+    check_output_directory(out, force)
     chosen = STAGES.names() if stages is None else {STAGES.canonical(n) for n in stages}
     names = [n for n in STAGES if n in chosen]
     config = config or default_config()
     start = time.perf_counter()
-    with atomic_directory(out) as tmp:
+    with output_directory(out, "dmeda demo", force=force, meta={"seed": seed, "quick": quick}) as tmp:
         ctx = DemoContext(
             out=tmp, config=config, seed=int(seed), rng=np.random.default_rng(seed), quick=quick
         )
@@ -103,6 +149,13 @@ def run_demo(
                 progress(name)
             ctx.results[name] = STAGES[name](ctx)
         seconds = time.perf_counter() - start
-        summary = {"seed": seed, "quick": quick, "seconds": seconds, "stages": ctx.results}
+        summary = {
+            "schema": JSON_SCHEMA,
+            "seed": seed,
+            "quick": quick,
+            "seconds": seconds,
+            "stages": ctx.results,
+            "versions": versions(),
+        }
         atomic_write_text(tmp / "summary.json", dumps_json(summary, indent=2))
     return DemoResult(out=Path(out).resolve(), stages=dict(ctx.results), seconds=seconds)

@@ -31,7 +31,20 @@ __all__ = ["ACOR", "ACOROptions", "kernel_weights"]
 
 
 def kernel_weights(k: int, q: float) -> np.ndarray:
-    """ACO_R rank weights ω_l, l = 1..k, normalised to sum 1."""
+    """ACO_R rank weights ω_l, l = 1..k, normalised to sum 1.
+
+    Parameters
+    ----------
+    k : int
+        Archive size.
+    q : float
+        Locality of the search (small: weight on the best solutions).
+
+    Returns
+    -------
+    ndarray
+        Shape (k,).
+    """
     ranks = np.arange(k, dtype=float)
     w = np.exp(-(ranks**2) / (2.0 * (q * k) ** 2))
     if not np.isfinite(w).all() or w.sum() <= 0.0:  # q tiny: all mass on the best

@@ -14,6 +14,7 @@ the same seed gives the same result.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -23,6 +24,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from dmeda_ctrl.errors import ConfigError, PlanningError
+from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import from_mapping, replace, require_int
 from dmeda_ctrl.registry import Registry
 from dmeda_ctrl.rng import make_rng as as_generator
@@ -43,12 +45,25 @@ __all__ = [
     "minimize",
     "as_generator",
     "reflect_into_bounds",
+    "population_size",
     "require_int",
 ]
 
 
 def reflect_into_bounds(X: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """Reflect the rows of *X* at the box faces (then clip what is still outside)."""
+    """Reflect the rows of *X* at the box faces (then clip what is still outside).
+
+    Parameters
+    ----------
+    X : ndarray
+        Points as rows.
+    lower, upper : ndarray
+        Box bounds.
+
+    Returns
+    -------
+    ndarray
+    """
     X = np.where(lower > X, 2.0 * lower - X, X)
     X = np.where(upper < X, 2.0 * upper - X, X)
     return np.clip(X, lower, upper)
@@ -91,7 +106,12 @@ class OptimizeResult:
     stop_reason: str
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary (history as a list of dicts)."""
+        """JSON-ready dictionary (history as a list of dicts).
+
+        Returns
+        -------
+        dict
+        """
         return {
             "algorithm": self.algorithm,
             "problem": self.problem,
@@ -143,12 +163,32 @@ class Run:
         return self.budget - self.evaluations
 
     def batch(self, n: int) -> int:
-        """Size of the next batch: *n*, shortened to the evaluations left (at least 1)."""
+        """Size of the next batch: *n*, shortened to the evaluations left (at least 1).
+
+        Parameters
+        ----------
+        n : int
+            Wanted batch size.
+
+        Returns
+        -------
+        int
+        """
         rem = self.remaining
         return int(max(1, min(n, rem))) if math.isfinite(rem) else int(n)
 
     def evaluate(self, X: np.ndarray) -> np.ndarray:
         """Evaluate the rows of *X* (counted); rows beyond the budget return ``+inf``.
+
+        Parameters
+        ----------
+        X : ndarray
+            Points as rows.
+
+        Returns
+        -------
+        ndarray
+            Objective values (NaN becomes ``+inf``).
 
         Raises
         ------
@@ -186,7 +226,12 @@ class Run:
             self._stagnant += 1
 
     def done(self) -> bool:
-        """True once a termination criterion holds (sets :attr:`stop_reason`)."""
+        """True once a termination criterion holds (sets :attr:`stop_reason`).
+
+        Returns
+        -------
+        bool
+        """
         reason = self.termination.reason(
             self.iterations, self.evaluations, self._stagnant, time.perf_counter() - self._start, self.best_f
         )
@@ -196,12 +241,35 @@ class Run:
         return True
 
     def uniform(self, n: int) -> np.ndarray:
-        """*n* points uniform in the box."""
+        """*n* points uniform in the box.
+
+        Parameters
+        ----------
+        n : int
+            Number of points.
+
+        Returns
+        -------
+        ndarray
+            Shape (n, D).
+        """
         p = self.problem
         return p.lower + self.rng.random((n, p.dim)) * (p.upper - p.lower)
 
     def result(self, algorithm: str, time_s: float) -> OptimizeResult:
-        """Freeze the run into an :class:`OptimizeResult`."""
+        """Freeze the run into an :class:`OptimizeResult`.
+
+        Parameters
+        ----------
+        algorithm : str
+            Name of the algorithm, recorded in the result.
+        time_s : float
+            Wall time of the run [s].
+
+        Returns
+        -------
+        OptimizeResult
+        """
         if not math.isfinite(self.best_f) and self.evaluations == 0:
             raise PlanningError(f"{algorithm} finished without evaluating a point")
         f_true = self.problem.true_value(self.best_x) if self.problem.noisy else self.best_f
@@ -224,6 +292,39 @@ class Run:
 
 
 # --------------------------------------------------------------------------- Optimizer
+#: Option fields that size the population an optimiser holds in memory.
+_POPULATION_FIELDS = ("ants", "archive", "particles", "population", "batch")
+
+
+def population_size(options: Any) -> int:
+    """Largest population-sizing option (ants, archive, particles, population, batch), nested ones included.
+
+    Parameters
+    ----------
+    options : dataclass instance
+        An optimiser's options.
+
+    Returns
+    -------
+    int
+        At least 1.
+    """
+    size = 1
+    if not dataclasses.is_dataclass(options) or isinstance(options, type):
+        return size
+    for f in dataclasses.fields(options):
+        value = getattr(options, f.name)
+        if dataclasses.is_dataclass(value):
+            size = max(size, population_size(value))
+        elif (
+            f.name in _POPULATION_FIELDS
+            and isinstance(value, (int, np.integer))
+            and not isinstance(value, bool)
+        ):
+            size = max(size, int(value))
+    return size
+
+
 class Optimizer:
     """Base class: ``Optimizer(options).minimize(problem, termination, seed)``.
 
@@ -249,12 +350,21 @@ class Optimizer:
     ) -> OptimizeResult:
         """Minimise *problem* until *termination* (an int means ``max_evaluations``).
 
+        The population the options ask for (:func:`population_size` × dimension) is checked
+        against the ``population`` limit before anything is allocated.
+
         Parameters
         ----------
         problem : Problem
+            What to minimise.
         termination : Termination or int
+            When to stop.
         seed : int, Generator or None
             One seed -> one Generator used for the algorithm and the noise.
+
+        Returns
+        -------
+        OptimizeResult
         """
         if isinstance(termination, (int, np.integer)) and not isinstance(termination, bool):
             termination = Termination(max_evaluations=int(termination))
@@ -262,6 +372,12 @@ class Optimizer:
             raise ConfigError("termination must be a Termination or an evaluation budget")
         if not isinstance(problem, Problem):
             raise ConfigError("problem must be a Problem (see problems.problem / custom_problem)")
+        size = population_size(self.options)
+        check_limit(
+            "population",
+            size * problem.dim,
+            f"{self.name} with {size} individuals in {problem.dim} dimensions",
+        )
         run = Run(problem, termination, as_generator(seed))
         t0 = time.perf_counter()
         self._run(run)
@@ -336,8 +452,8 @@ def optimizer(name: str, options: Mapping[str, Any] | None = None, **kwargs: Any
 
 def minimize(
     fn: Callable[..., Any],
-    lower,
-    upper,
+    lower: Any,
+    upper: Any,
     algorithm: str = "de-mmaco",
     max_evaluations: int = 10_000,
     seed: int | np.random.Generator | None = None,
@@ -358,10 +474,17 @@ def minimize(
     max_evaluations : int
         Budget.
     seed : int or Generator
+        Seed of the run.
+    vectorized : bool
+        Whether *fn* works on a population.
     options : mapping
         Algorithm options.
     **term
         Further :class:`Termination` fields (``target``, ``stagnation``, ...).
+
+    Returns
+    -------
+    OptimizeResult
     """
     prob = custom_problem(fn, lower, upper, vectorized=vectorized)
     t = from_mapping(Termination, term, where="termination", max_evaluations=max_evaluations)

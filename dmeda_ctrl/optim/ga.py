@@ -59,7 +59,26 @@ class GAOptions:
 
 
 def ga_offspring(Pop: np.ndarray, f: np.ndarray, n: int, run: Run, o: GAOptions) -> np.ndarray:
-    """*n* children of population *Pop* (values *f*): tournament, SBX, polynomial mutation."""
+    """*n* children of population *Pop* (values *f*): tournament, SBX, polynomial mutation.
+
+    Parameters
+    ----------
+    Pop : ndarray
+        Population as rows.
+    f : ndarray
+        Its objective values.
+    n : int
+        Number of children.
+    run : Run
+        The run (problem bounds and generator).
+    o : GAOptions
+        Operator settings.
+
+    Returns
+    -------
+    ndarray
+        Children as rows, inside the bounds.
+    """
     p = run.problem
     rng = run.rng
     half = (n + 1) // 2

@@ -15,7 +15,23 @@ __all__ = ["tournament", "sbx", "polynomial_mutation"]
 
 
 def tournament(f: np.ndarray, n: int, rng: np.random.Generator, size: int = 2) -> np.ndarray:
-    """Indices of *n* winners of *size*-tournaments drawn with replacement from ``f``."""
+    """Indices of *n* winners of *size*-tournaments drawn with replacement from ``f``.
+
+    Parameters
+    ----------
+    f : ndarray
+        Objective values (lower wins).
+    n : int
+        Number of winners.
+    rng : numpy.random.Generator
+        Random generator.
+    size : int
+        Tournament size.
+
+    Returns
+    -------
+    ndarray of int
+    """
     cand = rng.integers(0, f.size, size=(n, size))
     return cand[np.arange(n), np.argmin(f[cand], axis=1)]
 
@@ -33,7 +49,26 @@ def sbx(
     """Bounded simulated binary crossover of parent rows *P1*, *P2*.
 
     Each pair crosses with probability *prob*; each variable with *prob_var*.
-    Returns two children arrays inside the bounds.
+
+    Parameters
+    ----------
+    P1, P2 : ndarray
+        Parents as rows (same shape).
+    lower, upper : ndarray
+        Box bounds.
+    rng : numpy.random.Generator
+        Random generator.
+    eta : float
+        Distribution index (large: children near the parents).
+    prob : float
+        Crossover probability of a pair.
+    prob_var : float
+        Crossover probability of a variable.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        Two children arrays inside the bounds.
     """
     n, d = P1.shape
     C1, C2 = P1.copy(), P2.copy()
@@ -73,7 +108,26 @@ def polynomial_mutation(
     eta: float = 20.0,
     prob: float | None = None,
 ) -> np.ndarray:
-    """Deb's bounded polynomial mutation; each variable mutates with *prob* (default 1/D)."""
+    """Deb's bounded polynomial mutation; each variable mutates with *prob* (default 1/D).
+
+    Parameters
+    ----------
+    X : ndarray
+        Points as rows.
+    lower, upper : ndarray
+        Box bounds.
+    rng : numpy.random.Generator
+        Random generator.
+    eta : float
+        Distribution index.
+    prob : float, optional
+        Mutation probability of a variable (default 1/D).
+
+    Returns
+    -------
+    ndarray
+        Mutated points inside the bounds.
+    """
     n, d = X.shape
     prob = 1.0 / d if prob is None else prob
     width = upper - lower

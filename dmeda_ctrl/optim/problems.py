@@ -23,10 +23,12 @@ from __future__ import annotations
 import difflib
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from dmeda_ctrl.errors import ConfigError
+from dmeda_ctrl.limits import check_limit
 
 __all__ = [
     "Problem",
@@ -48,43 +50,131 @@ Objective = Callable[[np.ndarray, np.random.Generator], np.ndarray]
 
 # --------------------------------------------------------------------------- functions
 def schwefel12(X: np.ndarray) -> np.ndarray:
-    """Schwefel 1.2 (double sum) Σ_i (Σ_{j≤i} x_j)², rows of *X* are points."""
+    """Schwefel 1.2 (double sum) Σ_i (Σ_{j≤i} x_j)².
+
+    Parameters
+    ----------
+    X : ndarray
+        Points as rows, shape (N, D).
+
+    Returns
+    -------
+    ndarray
+        Values, shape (N,).
+    """
     return np.sum(np.cumsum(X, axis=1) ** 2, axis=1)
 
 
 def quartic_noiseless(X: np.ndarray) -> np.ndarray:
-    """Noise-free part of De Jong's quartic: Σ_i i·x_i⁴ (i = 1..D)."""
+    """Noise-free part of De Jong's quartic: Σ_i i·x_i⁴ (i = 1..D).
+
+    Parameters
+    ----------
+    X : ndarray
+        Points as rows, shape (N, D).
+
+    Returns
+    -------
+    ndarray
+        Values, shape (N,).
+    """
     i = np.arange(1, X.shape[1] + 1, dtype=float)
     return np.sum(i * X**4, axis=1)
 
 
 def bent_cigar(X: np.ndarray) -> np.ndarray:
-    """Bent Cigar x_1² + 10⁶ Σ_{i≥2} x_i²."""
+    """Bent Cigar x_1² + 10⁶ Σ_{i≥2} x_i².
+
+    Parameters
+    ----------
+    X : ndarray
+        Points as rows, shape (N, D).
+
+    Returns
+    -------
+    ndarray
+        Values, shape (N,).
+    """
     return X[:, 0] ** 2 + 1e6 * np.sum(X[:, 1:] ** 2, axis=1)
 
 
 def discus(X: np.ndarray) -> np.ndarray:
-    """Discus 10⁶ x_1² + Σ_{i≥2} x_i²."""
+    """Discus 10⁶ x_1² + Σ_{i≥2} x_i².
+
+    Parameters
+    ----------
+    X : ndarray
+        Points as rows, shape (N, D).
+
+    Returns
+    -------
+    ndarray
+        Values, shape (N,).
+    """
     return 1e6 * X[:, 0] ** 2 + np.sum(X[:, 1:] ** 2, axis=1)
 
 
 def sphere(X: np.ndarray) -> np.ndarray:
-    """Sphere Σ x_i²."""
+    """Sphere Σ x_i².
+
+    Parameters
+    ----------
+    X : ndarray
+        Points as rows, shape (N, D).
+
+    Returns
+    -------
+    ndarray
+        Values, shape (N,).
+    """
     return np.sum(X**2, axis=1)
 
 
 def rastrigin(X: np.ndarray) -> np.ndarray:
-    """Rastrigin 10 D + Σ (x_i² − 10 cos 2πx_i)."""
+    """Rastrigin 10 D + Σ (x_i² − 10 cos 2πx_i).
+
+    Parameters
+    ----------
+    X : ndarray
+        Points as rows, shape (N, D).
+
+    Returns
+    -------
+    ndarray
+        Values, shape (N,).
+    """
     return 10.0 * X.shape[1] + np.sum(X**2 - 10.0 * np.cos(2.0 * np.pi * X), axis=1)
 
 
 def rosenbrock(X: np.ndarray) -> np.ndarray:
-    """Rosenbrock Σ_{i<D} 100 (x_{i+1} − x_i²)² + (1 − x_i)² (minimum at ones)."""
+    """Rosenbrock Σ_{i<D} 100 (x_{i+1} − x_i²)² + (1 − x_i)² (minimum at ones).
+
+    Parameters
+    ----------
+    X : ndarray
+        Points as rows, shape (N, D).
+
+    Returns
+    -------
+    ndarray
+        Values, shape (N,).
+    """
     return np.sum(100.0 * (X[:, 1:] - X[:, :-1] ** 2) ** 2 + (1.0 - X[:, :-1]) ** 2, axis=1)
 
 
 def ackley(X: np.ndarray) -> np.ndarray:
-    """Ackley −20 exp(−0.2 √(mean x²)) − exp(mean cos 2πx) + 20 + e."""
+    """Ackley −20 exp(−0.2 √(mean x²)) − exp(mean cos 2πx) + 20 + e.
+
+    Parameters
+    ----------
+    X : ndarray
+        Points as rows, shape (N, D).
+
+    Returns
+    -------
+    ndarray
+        Values, shape (N,).
+    """
     d = X.shape[1]
     a = -20.0 * np.exp(-0.2 * np.sqrt(np.sum(X**2, axis=1) / d))
     b = -np.exp(np.sum(np.cos(2.0 * np.pi * X), axis=1) / d)
@@ -137,8 +227,7 @@ class Problem:
     optimum: float = float("nan")
 
     def __post_init__(self) -> None:
-        if isinstance(self.dim, bool) or not isinstance(self.dim, (int, np.integer)) or self.dim < 1:
-            raise ConfigError(f"problem {self.name!r}: dim must be an integer >= 1, got {self.dim!r}")
+        _check_dim(self.dim, f"problem {self.name!r}")
         lower = np.broadcast_to(np.asarray(self.lower, dtype=float), (int(self.dim),)).copy()
         upper = np.broadcast_to(np.asarray(self.upper, dtype=float), (int(self.dim),)).copy()
         if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
@@ -159,7 +248,19 @@ class Problem:
         return self.upper - self.lower
 
     def evaluate(self, X: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Objective values of the rows of *X* (shape (N, D) -> (N,)), as float array."""
+        """Objective values of the rows of *X* (shape (N, D) -> (N,)), as float array.
+
+        Parameters
+        ----------
+        X : ndarray
+            Points as rows.
+        rng : numpy.random.Generator
+            Generator of the run (used by noisy objectives).
+
+        Returns
+        -------
+        ndarray
+        """
         X = np.atleast_2d(np.asarray(X, dtype=float))
         f = np.asarray(self.objective(X, rng), dtype=float).reshape(-1)
         if f.shape[0] != X.shape[0]:
@@ -169,7 +270,17 @@ class Problem:
         return f
 
     def true_value(self, x: np.ndarray) -> float:
-        """Noise-free objective value of one point *x* (shape (D,))."""
+        """Noise-free objective value of one point *x* (shape (D,)).
+
+        Parameters
+        ----------
+        x : ndarray
+            The point.
+
+        Returns
+        -------
+        float
+        """
         X = np.asarray(x, dtype=float).reshape(1, -1)
         if self.noiseless is not None:
             return float(np.asarray(self.noiseless(X)).reshape(-1)[0])
@@ -178,8 +289,25 @@ class Problem:
         return float(self.evaluate(X, np.random.default_rng(0))[0])
 
     def clip(self, X: np.ndarray) -> np.ndarray:
-        """Project the rows of *X* onto the box."""
+        """Project the rows of *X* onto the box.
+
+        Parameters
+        ----------
+        X : ndarray
+            Points as rows.
+
+        Returns
+        -------
+        ndarray
+        """
         return np.clip(X, self.lower, self.upper)
+
+
+def _check_dim(dim: Any, where: str) -> None:
+    """Refuse a dimension that is not an integer >= 1 or exceeds the ``population`` limit."""
+    if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
+        raise ConfigError(f"{where}: dim must be an integer >= 1, got {dim!r}")
+    check_limit("population", int(dim), f"{where} in {int(dim)} dimensions")
 
 
 @dataclass(frozen=True)
@@ -214,18 +342,23 @@ def problem(name: str, dim: int) -> Problem:
     dim : int
         Dimension D >= 1 (``rosenbrock`` needs D >= 2).
 
+    Returns
+    -------
+    Problem
+
     Raises
     ------
     ConfigError
         Unknown name (with a "did you mean" suggestion) or bad dimension.
+    LimitError
+        *dim* over the ``population`` limit.
     """
     key = str(name).strip().lower().replace("-", "_")
     if key not in PROBLEMS:
         close = difflib.get_close_matches(key, list(PROBLEMS), n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise ConfigError(f"unknown function {name!r}{hint} valid names: {', '.join(PROBLEMS)}")
-    if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
-        raise ConfigError(f"dim must be an integer >= 1, got {dim!r}")
+    _check_dim(dim, f"problem {key!r}")
     if key == "rosenbrock" and dim < 2:
         raise ConfigError("rosenbrock needs dim >= 2")
     spec = PROBLEMS[key]
@@ -244,8 +377,8 @@ def problem(name: str, dim: int) -> Problem:
 
 def custom_problem(
     fn: Callable[..., float],
-    lower,
-    upper,
+    lower: Any,
+    upper: Any,
     name: str = "custom",
     vectorized: bool = False,
     noisy: bool = False,
@@ -266,6 +399,10 @@ def custom_problem(
         Whether *fn* already works on a population.
     noisy : bool
         Flag only (informational).
+
+    Returns
+    -------
+    Problem
     """
     lower = np.atleast_1d(np.asarray(lower, dtype=float))
     upper = np.atleast_1d(np.asarray(upper, dtype=float))

@@ -65,7 +65,17 @@ class PSOOptions:
         require_in_range("v_max", self.v_max, 0.0, 1.0, low_open=True)
 
     def coefficients(self, progress: float) -> tuple[float, float, float]:
-        """(w, c1, c2) at run *progress* ∈ [0, 1]."""
+        """(w, c1, c2) at run *progress* ∈ [0, 1].
+
+        Parameters
+        ----------
+        progress : float
+            Fraction of the budget used.
+
+        Returns
+        -------
+        (float, float, float)
+        """
         if self.variant == "constriction":
             chi = 0.7298
             c = chi * 2.05
@@ -90,7 +100,19 @@ class SwarmState:
 
 
 def pso_step(s: SwarmState, run: Run, opts: PSOOptions, progress: float) -> None:
-    """One PSO move-and-evaluate step of swarm *s* (in place), counted by *run*."""
+    """One PSO move-and-evaluate step of swarm *s* (in place), counted by *run*.
+
+    Parameters
+    ----------
+    s : SwarmState
+        The swarm (changed in place).
+    run : Run
+        The run.
+    opts : PSOOptions
+        Coefficients and velocity limit.
+    progress : float
+        Fraction of the budget used (for the inertia schedule).
+    """
     p = run.problem
     rng = run.rng
     n, d = s.X.shape
@@ -112,7 +134,17 @@ def pso_step(s: SwarmState, run: Run, opts: PSOOptions, progress: float) -> None
 
 
 def progress_of(run: Run) -> float:
-    """Fraction of the budget (evaluations, else iterations) used so far."""
+    """Fraction of the budget (evaluations, else iterations) used so far.
+
+    Parameters
+    ----------
+    run : Run
+        The run.
+
+    Returns
+    -------
+    float
+    """
     t = run.termination
     if t.max_evaluations is not None:
         return run.evaluations / t.max_evaluations
@@ -120,7 +152,21 @@ def progress_of(run: Run) -> float:
 
 
 def init_swarm(run: Run, n: int, v_max: float) -> SwarmState:
-    """Uniform positions, uniform velocities in ±v_max·width, first evaluation."""
+    """Uniform positions, uniform velocities in ±v_max·width, first evaluation.
+
+    Parameters
+    ----------
+    run : Run
+        The run.
+    n : int
+        Swarm size.
+    v_max : float
+        Velocity limit as a fraction of the box width.
+
+    Returns
+    -------
+    SwarmState
+    """
     p = run.problem
     X = run.uniform(run.batch(n))
     V = (run.rng.random(X.shape) * 2.0 - 1.0) * v_max * (p.upper - p.lower)

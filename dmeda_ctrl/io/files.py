@@ -1,0 +1,349 @@
+"""Output files: atomic writes and the all-or-nothing transaction of a command's output files.
+
+Every file is written to a temporary sibling and renamed into place (:func:`atomic_path`).
+An output file may replace an existing regular file, never a folder, a special file or one
+of the command's inputs (:func:`check_output_file`).  :class:`OutputFiles` checks a
+command's output files and creates their temporaries before any work; while it is active,
+writes to them are staged and renamed into place together at the end.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import os
+import stat
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+from ..errors import OutputPathError
+from .temporaries import _names_temp, _new_temp_file, _old_name, _remove_created, _replace, _write_error
+
+__all__ = ["check_output_file", "OutputFiles", "atomic_path", "atomic_write_bytes", "atomic_write_text"]
+
+_PathLike = str | os.PathLike[str]
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_output_file(
+    path: _PathLike, option: str = "output file", inputs: Mapping[str, _PathLike | None] | None = None
+) -> Path:
+    """Refuse an output file the toolbox may not write; return it as a Path.
+
+    An output file may replace an existing regular file.  Refused: an empty name, a name
+    ending in a path separator, an existing folder or special file (device, FIFO, socket), a
+    path below something that is not a folder, and any path that is one of *inputs*.
+
+    Parameters
+    ----------
+    path : path-like
+        The requested output file.
+    option : str
+        The option that names it (``"--csv"``), for messages.
+    inputs : mapping of str to path-like, optional
+        The command's input files by option (``{"--config": "c.toml"}``); ``None`` values
+        (options not given) are ignored.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    OutputPathError
+        With a one-line reason naming *path* and *option*.
+    """
+    name = os.fspath(path)
+    if not name.strip():
+        raise OutputPathError(f"{option}: empty file name")
+    if name.endswith(("/", os.sep)):
+        raise OutputPathError(f"{option} {name!r} names a folder, not a file")
+    target = Path(name)
+    try:
+        info = os.stat(target)
+    except FileNotFoundError:
+        info = None
+    except NotADirectoryError:
+        raise OutputPathError(f"{option} {name!r}: a parent of it is not a folder") from None
+    except OSError as exc:
+        raise OutputPathError(f"{option} {name!r}: {exc.strerror}") from None
+    if info is not None and stat.S_ISDIR(info.st_mode):
+        raise OutputPathError(f"{option} {name!r} is a folder; give a file name")
+    if info is not None and not stat.S_ISREG(info.st_mode):
+        raise OutputPathError(f"{option} {name!r} is not a regular file; refusing to replace it")
+    for parent in target.absolute().parents:
+        if os.path.lexists(parent):
+            if not parent.is_dir():
+                raise OutputPathError(f"{option} {name!r}: {os.fspath(parent)!r} is not a folder")
+            break
+    for in_option, in_path in (inputs or {}).items():
+        if in_path is None or not os.fspath(in_path) or not os.path.lexists(in_path):
+            continue  # not given, or not a file (a built-in name such as --reference circle)
+        if _same_file(target, Path(in_path)):
+            raise OutputPathError(
+                f"{option} {name!r} is the input {in_option}; refusing to overwrite an input"
+            )
+    return target
+
+
+class OutputFiles:
+    """The output files of one command, written all together or not at all.
+
+    Construction checks every output (:func:`check_output_file`, no two outputs the same
+    file) and creates its temporary beside it, so an unwritable output fails before any
+    work.  While the transaction is active (``with OutputFiles(...)``), every write through
+    :func:`atomic_path` to a declared output is staged; :meth:`commit` renames the staged
+    files into place (undoing the renames already done if one fails), :meth:`rollback`
+    deletes them.  Leaving the ``with`` block normally commits, by an exception rolls back.
+    A staged output is not at its final path before the commit (a command must not read
+    back a file it declared as output).
+
+    Parameters
+    ----------
+    outputs : mapping of str to path-like
+        Output files by option (``{"--plot": "p.png", "--csv": None}``); ``None`` values
+        (options not given) are skipped.
+    inputs : mapping of str to path-like, optional
+        The command's input files by option; an output that is one of them is refused.
+    """
+
+    def __init__(
+        self,
+        outputs: Mapping[str, _PathLike | None],
+        inputs: Mapping[str, _PathLike | None] | None = None,
+    ) -> None:
+        self._labels: dict[str, str] = {}
+        self._targets: dict[str, Path] = {}
+        for option, value in outputs.items():
+            if value is None:
+                continue
+            target = check_output_file(value, option, inputs)
+            key = os.path.realpath(target)
+            if key in self._labels:
+                raise OutputPathError(
+                    f"{option} and {self._labels[key]} name the same file {os.fspath(value)!r}"
+                )
+            self._labels[key] = option
+            self._targets[key] = target
+        self._temps: dict[str, Path] = {}
+        self._created: list[Path] = []  # folders made for the outputs, removed again on rollback
+        self._written: set[str] = set()
+        self._token: contextvars.Token[OutputFiles | None] | None = None
+        self._closed = False
+        try:
+            for key, target in self._targets.items():
+                self._temps[key] = _new_temp_file(target, None, self._created)
+        except BaseException:
+            self.rollback()
+            raise
+
+    @property
+    def targets(self) -> list[Path]:
+        """The declared output files (as given).
+
+        Returns
+        -------
+        list of Path
+        """
+        return list(self._targets.values())
+
+    def declares(self, path: _PathLike) -> bool:
+        """True if *path* is one of the declared outputs.
+
+        Parameters
+        ----------
+        path : path-like
+            A file about to be written.
+
+        Returns
+        -------
+        bool
+        """
+        return os.path.realpath(path) in self._targets
+
+    @contextlib.contextmanager
+    def stage(self, path: _PathLike) -> Iterator[Path]:
+        """Yield the temporary of declared output *path*; it is committed with the others.
+
+        Parameters
+        ----------
+        path : path-like
+            A declared output file.
+
+        Yields
+        ------
+        Path
+            The temporary file to write.
+        """
+        key = os.path.realpath(path)
+        if self._closed or key not in self._targets:
+            raise OutputPathError(f"{os.fspath(path)!r} is not an output of this command")
+        target, tmp = self._targets[key], self._temps[key]
+        try:
+            yield tmp
+        except OSError as exc:
+            if _names_temp(exc, [tmp]):
+                raise _write_error(exc, target) from exc
+            raise
+        self._written.add(key)
+
+    def commit(self) -> list[Path]:
+        """Rename every written output into place (all or none); delete unused temporaries.
+
+        Returns
+        -------
+        list of Path
+            The files written.
+        """
+        if self._closed:
+            return []
+        done: list[tuple[Path, Path | None]] = []
+        try:
+            for key in [k for k in self._targets if k in self._written]:  # declaration order
+                target, tmp = self._targets[key], self._temps[key]
+                check_output_file(target, self._labels[key])  # again: it may have changed meanwhile
+                backup = None
+                if os.path.lexists(target):
+                    backup = _old_name(target)
+                    os.replace(target, backup)
+                try:
+                    _replace(tmp, target)
+                except BaseException:
+                    if backup is not None:
+                        os.replace(backup, target)
+                    raise
+                done.append((target, backup))
+        except BaseException:
+            for target, backup in reversed(done):
+                with contextlib.suppress(OSError):
+                    if backup is not None:
+                        os.replace(backup, target)
+                    else:
+                        os.unlink(target)
+            self.rollback()
+            raise
+        for _target, backup in done:
+            if backup is not None:
+                with contextlib.suppress(OSError):
+                    os.unlink(backup)
+        self.rollback()  # removes the temporaries of outputs that were never written
+        return [target for target, _ in done]
+
+    def rollback(self) -> None:
+        """Delete every temporary; no declared output is touched."""
+        for tmp in self._temps.values():
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+        _remove_created(sorted(set(self._created), key=lambda p: len(p.parts), reverse=True))
+        self._closed = True
+
+    def __enter__(self) -> OutputFiles:
+        self._token = _TRANSACTION.set(self)
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        if self._token is not None:
+            _TRANSACTION.reset(self._token)
+            self._token = None
+        if exc_type is None:
+            self.commit()
+        else:
+            self.rollback()
+
+
+_TRANSACTION: contextvars.ContextVar[OutputFiles | None] = contextvars.ContextVar(
+    "dmeda_output_files", default=None
+)
+
+
+@contextlib.contextmanager
+def atomic_path(path: _PathLike, suffix: str | None = None) -> Iterator[Path]:
+    """Yield a temporary path beside *path*; rename it onto *path* if the block succeeds.
+
+    The temporary is removed when the block raises.  If *path* is an output of the active
+    :class:`OutputFiles` transaction, the write is staged and committed with the others.
+
+    Parameters
+    ----------
+    path : path-like
+        The file to write.
+    suffix : str, optional
+        Suffix of the temporary (default: that of *path*).
+
+    Yields
+    ------
+    Path
+        The temporary file to write.
+    """
+    target = Path(path)
+    txn = _TRANSACTION.get()
+    if txn is not None and txn.declares(target) and suffix in (None, target.suffix):
+        with txn.stage(target) as staged:
+            yield staged
+        return
+    created: list[Path] = []
+    tmp = _new_temp_file(target, suffix, created)
+    done = False
+    try:
+        try:
+            yield tmp
+        except OSError as exc:
+            if _names_temp(exc, [tmp]):
+                raise _write_error(exc, target) from exc
+            raise
+        _replace(tmp, target)
+        done = True
+    finally:
+        if os.path.lexists(tmp):
+            tmp.unlink()
+        if not done:
+            _remove_created(created)
+
+
+def atomic_write_bytes(path: _PathLike, data: bytes) -> Path:
+    """Write *data* to *path* atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        Target file.
+    data : bytes
+        Content.
+
+    Returns
+    -------
+    Path
+        *path*.
+    """
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
+
+
+def atomic_write_text(path: _PathLike, text: str, encoding: str = "utf-8") -> Path:
+    """Write *text* to *path* atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        Target file.
+    text : str
+        Content.
+    encoding : str
+        Text encoding.
+
+    Returns
+    -------
+    Path
+        *path*.
+    """
+    return atomic_write_bytes(path, text.encode(encoding))

@@ -1,0 +1,274 @@
+"""Output folders: the one rule of what may be written or replaced, and the atomic folder swap.
+
+A missing or empty folder is written; a folder holding :data:`OUTPUT_MARKER` whose content
+is exactly the list of files the marker records is earlier dmeda output and is replaced
+with ``force`` only; anything else — a folder with files dmeda did not write, the current
+folder or one of its parents, the home folder, ``/``, an existing file, a symbolic link —
+is refused, even with ``force``.  The folder is built in a temporary sibling and renamed
+as a whole.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime
+import json
+import os
+import shutil
+import stat
+import tempfile
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+from .._version import __version__
+from ..errors import OutputPathError
+from .files import atomic_write_text
+from .jsonio import JSON_SCHEMA, dumps_json
+from .temporaries import (
+    _make_parents,
+    _names_temp,
+    _old_name,
+    _remove_created,
+    _temp_prefix,
+    _umask,
+    _write_error,
+    clean_stale_temporaries,
+)
+
+__all__ = ["OUTPUT_MARKER", "check_output_directory", "output_directory", "atomic_directory"]
+
+#: File written into every output folder; a folder holding it may be replaced with ``force``.
+OUTPUT_MARKER = ".dmeda-output.json"
+
+_PathLike = str | os.PathLike[str]
+
+
+def _marker_files(folder: Path) -> set[str] | None:
+    """The files the marker of *folder* says dmeda wrote, or None if it holds no valid marker."""
+    marker = folder / OUTPUT_MARKER
+    try:
+        info = os.lstat(marker)
+    except OSError:
+        return None
+    if not stat.S_ISREG(info.st_mode) or info.st_size > 2**24:
+        return None
+    try:
+        data = json.loads(marker.read_bytes())
+    except (OSError, ValueError, RecursionError):
+        return None
+    if not isinstance(data, dict) or not str(data.get("command", "")).startswith("dmeda"):
+        return None
+    files = data.get("files")
+    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+        return None
+    return set(files)
+
+
+def _folder_entries(folder: Path, cap: int = 100_000) -> set[str] | None:
+    """Relative POSIX paths of every file and folder below *folder* (None beyond *cap*)."""
+    out: set[str] = set()
+    for root, dirs, files in os.walk(folder):
+        rel = Path(root).relative_to(folder)
+        for n in dirs + files:
+            out.add((rel / n).as_posix())
+            if len(out) > cap:
+                return None
+    return out
+
+
+def _listing(folder: Path) -> list[str]:
+    entries = _folder_entries(folder) or set()
+    return sorted(e for e in entries if e != OUTPUT_MARKER)
+
+
+def check_output_directory(path: _PathLike, force: bool = False) -> Path:
+    """Refuse an output folder the toolbox may not write; return its resolved path.
+
+    The rule: a missing or empty folder is written; a folder holding :data:`OUTPUT_MARKER`
+    (earlier dmeda output) whose content is exactly what dmeda wrote is replaced only with
+    *force*; anything else — a non-empty folder without the marker or with files dmeda did
+    not write, the current folder or one of its ancestors, the home folder, ``/``, an
+    existing file, a symbolic link, a path below a file — is refused, with or without *force*.
+
+    Parameters
+    ----------
+    path : path-like
+        The requested output folder.
+    force : bool
+        Allow replacing earlier dmeda output.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    OutputPathError
+        With a one-line reason naming *path*.
+    """
+    name = os.fspath(path)
+    if not name.strip():
+        raise OutputPathError("output folder: empty name")
+    if os.path.islink(name):
+        raise OutputPathError(f"output folder {name!r} is a symbolic link; give the folder itself")
+    target = Path(name).expanduser().resolve()
+    cwd = Path.cwd().resolve()
+    if target == Path(target.anchor) or target == Path.home().resolve():
+        raise OutputPathError(f"refusing to write into {name!r}: it is the root or home folder")
+    if target == cwd or target in cwd.parents:
+        raise OutputPathError(
+            f"refusing to write into {name!r}: it is the current folder or one of its parents; choose a new folder"
+        )
+    for parent in target.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OutputPathError(f"output folder {name!r}: {os.fspath(parent)!r} is not a folder")
+            break
+    if target.exists() and not target.is_dir():
+        raise OutputPathError(f"output folder {name!r} exists and is not a folder")
+    if target.is_dir():
+        try:
+            empty = not any(target.iterdir())
+        except OSError as exc:
+            raise OutputPathError(f"output folder {name!r}: {exc.strerror}") from None
+        if not empty:
+            _check_replaceable(target, name, force)
+    return target
+
+
+def _check_replaceable(target: Path, name: str, force: bool) -> None:
+    written = _marker_files(target)
+    if written is None:
+        raise OutputPathError(
+            f"output folder {name!r} is not empty and was not written by dmeda; choose a new or empty folder"
+        )
+    entries = _folder_entries(target)
+    if entries is None:
+        raise OutputPathError(f"output folder {name!r} holds too many files to check; choose a new folder")
+    extra = sorted(entries - written - {OUTPUT_MARKER})
+    if extra:
+        shown = ", ".join(extra[:3]) + (", ..." if len(extra) > 3 else "")
+        raise OutputPathError(
+            f"output folder {name!r} holds files dmeda did not write ({shown}); choose a new folder"
+        )
+    if not force:
+        raise OutputPathError(
+            f"output folder {name!r} holds earlier dmeda output; pass --force to replace it"
+        )
+
+
+@contextlib.contextmanager
+def output_directory(
+    path: _PathLike, command: str, force: bool = False, meta: Mapping[str, Any] | None = None
+) -> Iterator[Path]:
+    """Build an output folder in a temporary sibling and move it into place on success.
+
+    :func:`check_output_directory` decides whether *path* may be written, before any work
+    and again just before the folder is replaced.  The folder receives
+    :data:`OUTPUT_MARKER` (command, version, time, the list of files, *meta*).  If the block
+    raises, the temporary folder is deleted and *path* is untouched.
+
+    Parameters
+    ----------
+    path : path-like
+        Output folder.
+    command : str
+        What wrote it (``"dmeda demo"``...), recorded in the marker.
+    force : bool
+        Replace earlier dmeda output.
+    meta : mapping, optional
+        More fields for the marker.
+
+    Yields
+    ------
+    Path
+        The temporary folder to write into.
+    """
+    target = check_output_directory(path, force)
+    with atomic_directory(target, check=lambda: check_output_directory(path, force)) as tmp:
+        yield tmp
+        marker = {
+            "command": command,
+            "version": __version__,
+            "schema": JSON_SCHEMA,
+            "time": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            **dict(meta or {}),
+            "files": _listing(tmp),
+        }
+        atomic_write_text(tmp / OUTPUT_MARKER, dumps_json(marker, indent=2) + "\n")
+
+
+@contextlib.contextmanager
+def atomic_directory(path: _PathLike, overwrite: bool = True, check: Any = None) -> Iterator[Path]:
+    """Yield a temporary folder that replaces *path* when the block succeeds (low level).
+
+    Commands use :func:`output_directory`, which adds the rule of what may be replaced.
+    If the block raises, the temporary folder is deleted and *path* is left untouched.
+
+    Parameters
+    ----------
+    path : path-like
+        Output folder.
+    overwrite : bool
+        Replace an existing non-empty folder (else :class:`OutputPathError`).
+    check : callable, optional
+        Called just before *path* is replaced; raising aborts the replacement.
+
+    Yields
+    ------
+    Path
+        The temporary folder.
+    """
+    target = Path(path).resolve()
+    if target.exists() and not target.is_dir():
+        raise OutputPathError(f"output folder {os.fspath(path)!r} exists and is not a folder")
+    if target.exists() and any(target.iterdir()) and not overwrite:
+        raise OutputPathError(f"output folder {os.fspath(path)!r} is not empty")
+    created: list[Path] = []
+    try:
+        created = _make_parents(target.parent)
+        clean_stale_temporaries(target.parent)
+        tmp = Path(tempfile.mkdtemp(prefix=_temp_prefix(target), dir=target.parent))
+    except OSError as exc:
+        _remove_created(created)
+        raise _write_error(exc, target) from exc
+    done = False
+    try:
+        try:
+            yield tmp
+        except OSError as exc:
+            if _names_temp(exc, [tmp]):
+                raise _write_error(exc, target) from exc
+            raise
+        if check is not None:
+            check()
+        _swap_directory(tmp, target)
+        done = True
+    finally:
+        if os.path.lexists(tmp):
+            shutil.rmtree(tmp, ignore_errors=True)
+        if not done:
+            _remove_created(created)
+
+
+def _swap_directory(tmp: Path, target: Path) -> None:
+    try:
+        os.chmod(tmp, 0o777 & ~_umask())
+    except OSError as exc:
+        raise _write_error(exc, target) from exc
+    old = None
+    if os.path.lexists(target):
+        old = _old_name(target)
+        try:
+            os.replace(target, old)
+        except OSError as exc:
+            raise _write_error(exc, target) from exc
+    try:
+        os.replace(tmp, target)
+    except OSError as exc:
+        if old is not None:
+            os.replace(old, target)
+        raise _write_error(exc, target) from exc
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)

@@ -1,0 +1,153 @@
+"""Bounded reads of input files: regular files only, within the ``input_bytes`` limit; JSON parsing.
+
+A FIFO, a device or a folder is refused before it is opened for reading (a FIFO would block,
+``/dev/zero`` would never end); a file over the limit is refused before it is read; malformed
+or too deeply nested JSON is a one-line "not valid JSON" error.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+from typing import Any
+
+from ..errors import ConfigError
+from ..limits import LIMITS, limit_value
+
+__all__ = ["read_bytes_file", "read_text_file", "loads_json", "read_json_file"]
+
+_PathLike = str | os.PathLike[str]
+
+
+def read_bytes_file(
+    path: _PathLike,
+    what: str = "file",
+    error: type[Exception] = ConfigError,
+    limit: int | None = None,
+) -> bytes:
+    """Read a whole input file, refusing non-regular files and files over the size limit.
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    what : str
+        What the file is (``"map file"``...), for messages.
+    error : type of Exception
+        Raised for a missing, special, unreadable or too large file.
+    limit : int, optional
+        Size limit in bytes (default: the ``input_bytes`` limit of :mod:`dmeda_ctrl.limits`).
+
+    Returns
+    -------
+    bytes
+    """
+    limit = limit_value("input_bytes") if limit is None else int(limit)
+    name = os.fspath(path)
+    try:
+        info = os.stat(name)
+    except FileNotFoundError:
+        raise error(f"{what} {name!r} does not exist") from None
+    except OSError as exc:
+        raise error(f"cannot read {what} {name!r}: {exc.strerror}") from exc
+    if not stat.S_ISREG(info.st_mode):
+        kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
+        raise error(f"{what} {name!r} is {kind}")
+    hint = f"set {LIMITS['input_bytes'].variable} to raise the limit"
+    if info.st_size > limit:
+        raise error(f"{what} {name!r} has {info.st_size} bytes, more than the limit of {limit} ({hint})")
+    try:
+        # O_NONBLOCK: a file swapped for a FIFO after the stat cannot block the open
+        fd = os.open(name, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+                raise error(f"{what} {name!r} is not a regular file")
+            data = fh.read(limit + 1)
+    except OSError as exc:
+        raise error(f"cannot read {what} {name!r}: {exc.strerror}") from exc
+    if len(data) > limit:
+        raise error(f"{what} {name!r} has more than the limit of {limit} bytes ({hint})")
+    return data
+
+
+def read_text_file(
+    path: _PathLike,
+    what: str = "file",
+    error: type[Exception] = ConfigError,
+    limit: int | None = None,
+) -> str:
+    """:func:`read_bytes_file` decoded as UTF-8 (an undecodable file raises *error*).
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    what : str
+        What the file is, for messages.
+    error : type of Exception
+        Raised on failure.
+    limit : int, optional
+        Size limit in bytes.
+
+    Returns
+    -------
+    str
+    """
+    data = read_bytes_file(path, what, error, limit)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise error(f"{what} {os.fspath(path)!r} is not UTF-8 text") from None
+
+
+def loads_json(text: str | bytes, what: str = "JSON text", error: type[Exception] = ConfigError) -> Any:
+    """Parse JSON text; malformed or too deeply nested input raises *error* ("not valid JSON").
+
+    Parameters
+    ----------
+    text : str or bytes
+        The JSON text.
+    what : str
+        What the text is (``"reference file 'r.json'"``), for messages.
+    error : type of Exception
+        Raised on failure.
+
+    Returns
+    -------
+    object
+        The parsed value.
+    """
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise error(f"{what} is not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    except UnicodeDecodeError:
+        raise error(f"{what} is not valid JSON: not UTF-8 text") from None
+    except RecursionError:
+        raise error(f"{what} is not valid JSON: nested too deeply") from None
+
+
+def read_json_file(
+    path: _PathLike, what: str = "JSON file", error: type[Exception] = ConfigError, limit: int | None = None
+) -> Any:
+    """Read and parse a JSON input file (regular file, size-limited, see :func:`loads_json`).
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    what : str
+        What the file is, for messages.
+    error : type of Exception
+        Raised on failure.
+    limit : int, optional
+        Size limit in bytes.
+
+    Returns
+    -------
+    object
+        The parsed value.
+    """
+    text = read_text_file(path, what, error, limit)
+    return loads_json(text, f"{what} {os.fspath(path)!r}", error)

@@ -1,0 +1,220 @@
+"""Temporaries of output writes: their names, the cleaning of those left by killed runs, error texts.
+
+A temporary carries the PID of the process that made it: ``.NAME.dmeda-tmp-PID-XXXX[.SUFFIX]``
+(a file or folder being written), ``.NAME.dmeda-old-PID`` (the previous ``NAME`` while it is
+being replaced), ``dmeda_fmu_PID_*`` (an FMU extraction folder in the temporary directory).
+Entries of the current user whose process no longer runs are cleaned by the next write
+beside them (or by the next ``dmeda`` run, for the FMU folders).  Errors while writing name
+the user's path, never the temporary.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import re
+import shutil
+import stat
+import tempfile
+from collections.abc import Iterable
+from pathlib import Path
+
+from ..errors import OutputPathError, OutputWriteError
+
+__all__ = ["FMU_TEMP_PREFIX", "clean_stale_temporaries", "clean_stale_fmu_folders"]
+
+#: Prefix of FMU extraction folders in the temporary directory: ``dmeda_fmu_<pid>_...``.
+FMU_TEMP_PREFIX = "dmeda_fmu_"
+
+_PathLike = str | os.PathLike[str]
+
+
+_STALE = re.compile(r"^\.(?P<name>.+)\.dmeda-(?:(?P<tmp>tmp)-(?P<tpid>\d+)-.*|old-(?P<opid>\d+))$")
+_FMU_STALE = re.compile(rf"^{FMU_TEMP_PREFIX}(?P<pid>\d+)_")
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True  # exists (another user's) or cannot be asked: leave it alone
+    return True
+
+
+def _mine(info: os.stat_result) -> bool:
+    getuid = getattr(os, "getuid", None)
+    return getuid is None or info.st_uid == getuid()
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        with contextlib.suppress(OSError):
+            path.unlink()
+
+
+def clean_stale_temporaries(folder: _PathLike) -> list[Path]:
+    """Remove what killed dmeda runs left in *folder*; return the entries handled.
+
+    ``.NAME.dmeda-tmp-PID-*`` (a half-written file or folder) is removed;
+    ``.NAME.dmeda-old-PID`` (the previous version of ``NAME``, kept while it was being
+    replaced) is renamed back to ``NAME`` if ``NAME`` is missing, else removed.  Only entries
+    of the current user whose process ``PID`` no longer runs are touched; everything else,
+    including any file whose name does not follow the pattern, is left alone.
+
+    Parameters
+    ----------
+    folder : path-like
+        Folder to tidy (nothing happens if it cannot be listed).
+
+    Returns
+    -------
+    list of Path
+        The stale entries removed or put back.
+    """
+    base = Path(folder)
+    handled: list[Path] = []
+    try:
+        entries = list(os.scandir(base))
+    except OSError:
+        return handled
+    for entry in entries:
+        m = _STALE.match(entry.name)
+        if m is None:
+            continue
+        pid = int(m["tpid"] or m["opid"])
+        try:
+            info = entry.stat(follow_symlinks=False)
+        except OSError:
+            continue
+        if _pid_alive(pid) or not _mine(info):
+            continue
+        path = base / entry.name
+        original = base / m["name"]
+        if m["tmp"] is None and not os.path.lexists(original):
+            with contextlib.suppress(OSError):
+                os.replace(path, original)
+                handled.append(path)
+            continue
+        _remove(path)
+        handled.append(path)
+    return handled
+
+
+def clean_stale_fmu_folders(folder: _PathLike | None = None) -> list[Path]:
+    """Remove ``dmeda_fmu_PID_*`` extraction folders of dead processes from the temporary directory.
+
+    Parameters
+    ----------
+    folder : path-like, optional
+        Where the FMU extraction folders are (default :func:`tempfile.gettempdir`).
+
+    Returns
+    -------
+    list of Path
+        The folders removed.
+    """
+    base = Path(folder if folder is not None else tempfile.gettempdir())
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(base))
+    except OSError:
+        return removed
+    for entry in entries:
+        m = _FMU_STALE.match(entry.name)
+        if m is None:
+            continue
+        try:
+            info = entry.stat(follow_symlinks=False)
+        except OSError:
+            continue
+        if not stat.S_ISDIR(info.st_mode) or not _mine(info) or _pid_alive(int(m["pid"])):
+            continue
+        shutil.rmtree(base / entry.name, ignore_errors=True)
+        removed.append(base / entry.name)
+    return removed
+
+
+def _temp_prefix(target: Path) -> str:
+    return f".{target.name}.dmeda-tmp-{os.getpid()}-"
+
+
+def _old_name(target: Path) -> Path:
+    return target.with_name(f".{target.name}.dmeda-old-{os.getpid()}")
+
+
+_PATH_ERRNOS = frozenset(
+    {errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOENT, errno.ENOTDIR, errno.EISDIR, errno.EEXIST}
+    | {errno.ENAMETOOLONG, errno.ELOOP, errno.EINVAL, errno.EXDEV}
+)
+
+
+def _write_error(exc: OSError, target: Path) -> Exception:
+    """An error about writing *target* that names it (and not the temporary)."""
+    reason = exc.strerror or type(exc).__name__
+    message = f"cannot write {os.fspath(target)!r}: {reason}"
+    if exc.errno in _PATH_ERRNOS:
+        return OutputPathError(message)
+    return OutputWriteError(message, exc.errno)
+
+
+def _names_temp(exc: BaseException, temps: Iterable[Path]) -> bool:
+    if not isinstance(exc, OSError):
+        return False
+    names = [os.fspath(t) for t in temps]
+    for filename in (exc.filename, exc.filename2):
+        if filename is not None and any(os.fspath(filename).startswith(n) for n in names):
+            return True
+    return False
+
+
+def _make_parents(folder: Path) -> list[Path]:
+    """Create *folder* and its missing ancestors; return those created, deepest first."""
+    missing = [p for p in [folder, *folder.parents] if not os.path.lexists(p)]
+    folder.mkdir(parents=True, exist_ok=True)
+    return missing
+
+
+def _remove_created(folders: Iterable[Path]) -> None:
+    """Remove folders made by :func:`_make_parents` (deepest first) while they are empty."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+
+
+def _new_temp_file(target: Path, suffix: str | None, created: list[Path] | None = None) -> Path:
+    """A new empty temporary beside *target*; folders made for it are appended to *created*."""
+    try:
+        made = _make_parents(target.parent)
+        if created is not None:
+            created.extend(made)
+        clean_stale_temporaries(target.parent)
+        fd, tmp = tempfile.mkstemp(
+            prefix=_temp_prefix(target), suffix=suffix or target.suffix or ".tmp", dir=target.parent
+        )
+    except OSError as exc:
+        raise _write_error(exc, target) from exc
+    os.close(fd)
+    return Path(tmp)
+
+
+def _replace(tmp: Path, target: Path) -> None:
+    try:
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, target)
+    except OSError as exc:
+        raise _write_error(exc, target) from exc
