@@ -38,8 +38,8 @@ import numpy as np
 
 from dmeda_ctrl.config import ESOGains
 from dmeda_ctrl.errors import AnalysisError
-from dmeda_ctrl.models.eso import ESODesign, design_eso
 from dmeda_ctrl.limits import check_limit
+from dmeda_ctrl.models.eso import ESODesign, design_eso
 from dmeda_ctrl.options import require_positive
 
 from .observer_order import ObserverAnalysis, analyse_design
