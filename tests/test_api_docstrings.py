@@ -19,7 +19,6 @@ from numpydoc.docscrape import FunctionDoc
 #: Modules whose public API is not yet fully documented (remove a module once it passes).
 PENDING: frozenset[str] = frozenset(
     {
-        "dmeda_ctrl.analysis.loops",
         "dmeda_ctrl.analysis.observer_sim",
         "dmeda_ctrl.bench.control",
         "dmeda_ctrl.bench.exp_control",
