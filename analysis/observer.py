@@ -17,20 +17,33 @@ here, and by simulation in :mod:`dmeda_ctrl.analysis.observer_sim`.
 The time-domain square-wave check (DESIGN.md §8, Fig. 10) is computed exactly for the
 linear error dynamics (:func:`square_wave_error_linear`): the estimation error
 e2 = z2 − x_t jumps by −H at an edge of height H and then decays with the observer poles.
+
+ESOs of any order (:func:`dmeda_ctrl.models.eso.design_eso`, order n = relative degree
+ρ + 1) are analysed the same way: ``Δ(s) = s^n + β1 s^(n−1) + … + βn``, disturbance
+estimate ``z_n/f = βn/Δ``, noise ``z_n/y = βn s^ρ/Δ`` (its H2 norm from a Lyapunov
+equation, its peak by a refined frequency search) and the exact square-wave error of
+``ė = A_e e − e_n ḟ`` by matrix exponentials. An order-2 design is analysed with the closed
+forms above.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from dmeda_ctrl.config import ESOGains
 from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.limits import check_limit
+from dmeda_ctrl.models.eso import ESODesign, design_eso
 from dmeda_ctrl.options import require_positive
+
+from .observer_order import ObserverAnalysis, analyse_design
+from .square_wave import SquareWaveError, SquareWaveSpec, square_wave_error_eso, square_wave_error_linear
 
 __all__ = [
     "SquareWaveSpec",
@@ -44,7 +57,9 @@ __all__ = [
     "noise_transfer",
     "analytic_disturbance_bandwidth",
     "square_wave_error_linear",
+    "square_wave_error_eso",
     "analyse_observer",
+    "analyse_design",
     "observer_sweep",
     "observer_grid",
     "parse_sweep_range",
@@ -52,92 +67,6 @@ __all__ = [
     "control_noise_peak",
     "DEFAULT_CANDIDATES",
 ]
-
-
-@dataclass(frozen=True)
-class SquareWaveSpec:
-    """The square-wave disturbance test of DESIGN.md §8 (Fig. 10).
-
-    Attributes
-    ----------
-    amplitude : float
-        Amplitude A [m/s²] of the added acceleration on the v channel (default 10).
-    period : float
-        Period [s] (default 100).
-    duration : float
-        Length of the run [s] (default 300).
-    edge_window : float
-        Seconds after each edge excluded from the maximum (default 2).
-    symmetric : bool
-        True (default, as ``models.disturbance.square_wave``): the wave switches between
-        +A and −A (edge height 2A, the first edge at t = 0 rises from 0 to A); False:
-        between A and 0.
-    dt : float
-        Output sample time of the exact linear solution [s].
-    """
-
-    amplitude: float = 10.0
-    period: float = 100.0
-    duration: float = 300.0
-    edge_window: float = 2.0
-    symmetric: bool = True
-    dt: float = 0.01
-
-    def __post_init__(self) -> None:
-        for name in ("amplitude", "period", "duration", "dt"):
-            object.__setattr__(self, name, require_positive(name, getattr(self, name)))
-        if not (math.isfinite(self.edge_window) and 0 <= self.edge_window < self.period / 2):
-            raise AnalysisError(f"edge_window must be in [0, period/2), got {self.edge_window}")
-
-    def value(self, t: np.ndarray) -> np.ndarray:
-        """Disturbance x_t(t): high during the first half period, then low."""
-        phase = np.mod(np.asarray(t, dtype=float), self.period) < self.period / 2
-        low = -self.amplitude if self.symmetric else 0.0
-        return np.where(phase, self.amplitude, low)
-
-    def edges(self) -> np.ndarray:
-        """Edge times in (0, duration) (the start at t = 0 counts as an edge from 0)."""
-        half = self.period / 2
-        return np.arange(half, self.duration, half)
-
-    def outside_windows(self, t: np.ndarray) -> np.ndarray:
-        """Mask of samples farther than ``edge_window`` after every edge (and after t = 0)."""
-        t = np.asarray(t, dtype=float)
-        mask = t >= self.edge_window
-        for te in self.edges():
-            mask &= ~((t >= te) & (t < te + self.edge_window))
-        return mask
-
-
-@dataclass(frozen=True)
-class SquareWaveError:
-    """Estimation error |z2 − x_t| for the square-wave test.
-
-    Attributes
-    ----------
-    max_outside_windows : float
-        Maximum of |z2 − x_t| outside the edge windows [m/s²].
-    rms : float
-        RMS of z2 − x_t over the whole run.
-    max_error : float
-        Maximum including the edge windows (≈ the edge height: z2 cannot jump).
-    source : str
-        ``"linear (exact)"`` or the simulation it came from.
-    """
-
-    max_outside_windows: float
-    rms: float
-    max_error: float
-    source: str = "linear (exact)"
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form."""
-        return {
-            "max_outside_windows": self.max_outside_windows,
-            "rms": self.rms,
-            "max_error": self.max_error,
-            "source": self.source,
-        }
 
 
 def eso_gains(
@@ -149,6 +78,19 @@ def eso_gains(
     delta: float = 0.01,
 ) -> ESOGains:
     """Validated :class:`ESOGains` from (β1, β2) or from a bandwidth ω_o.
+
+    Parameters
+    ----------
+    beta1, beta2 : float, optional
+        Gains.
+    bandwidth : float, optional
+        ω_o (β1 = 2ω_o, β2 = ω_o²), instead of the gains.
+    alpha, delta : float
+        ``fal`` shape.
+
+    Returns
+    -------
+    ESOGains
 
     Raises
     ------
@@ -170,8 +112,18 @@ def _effective(gains: ESOGains) -> tuple[float, float]:
     return float(gains.beta1), float(gains.linear_zone_beta2)
 
 
-def eso_statespace(beta1: float, beta2: float):
-    """Linear ESO of one channel as ``control.StateSpace``: inputs (y, u), outputs (z1, z2)."""
+def eso_statespace(beta1: float, beta2: float) -> Any:
+    """Linear ESO of one channel as ``control.StateSpace``: inputs (y, u), outputs (z1, z2).
+
+    Parameters
+    ----------
+    beta1, beta2 : float
+        Observer gains.
+
+    Returns
+    -------
+    control.StateSpace
+    """
     import control
 
     A = np.array([[-beta1, 1.0], [-beta2, 0.0]])
@@ -188,15 +140,35 @@ def eso_statespace(beta1: float, beta2: float):
     )
 
 
-def disturbance_transfer(beta1: float, beta2: float):
-    """z2 / x_t = β2 / (s² + β1 s + β2) as ``control.TransferFunction``."""
+def disturbance_transfer(beta1: float, beta2: float) -> Any:
+    """z2 / x_t = β2 / (s² + β1 s + β2) as ``control.TransferFunction``.
+
+    Parameters
+    ----------
+    beta1, beta2 : float
+        Observer gains.
+
+    Returns
+    -------
+    control.TransferFunction
+    """
     import control
 
     return control.tf([beta2], [1.0, beta1, beta2], name="z2_over_xt")
 
 
-def noise_transfer(beta1: float, beta2: float):
-    """z2 / y = β2 s / (s² + β1 s + β2): measured velocity to disturbance estimate."""
+def noise_transfer(beta1: float, beta2: float) -> Any:
+    """z2 / y = β2 s / (s² + β1 s + β2): measured velocity to disturbance estimate.
+
+    Parameters
+    ----------
+    beta1, beta2 : float
+        Observer gains.
+
+    Returns
+    -------
+    control.TransferFunction
+    """
     import control
 
     return control.tf([beta2, 0.0], [1.0, beta1, beta2], name="z2_over_y")
@@ -211,6 +183,17 @@ def analytic_disturbance_bandwidth(beta1: float, beta2: float, dbdrop: float | N
 
     ``dbdrop=None`` gives the half-power point |G| = 1/√2 (c = 1, the textbook form);
     the default −3 dB (c = 0.9953) is what ``control.bandwidth`` computes.
+
+    Parameters
+    ----------
+    beta1, beta2 : float
+        Observer gains.
+    dbdrop : float or None
+        Level [dB] (negative).
+
+    Returns
+    -------
+    float
     """
     wn = math.sqrt(beta2)
     zeta = beta1 / (2.0 * wn)
@@ -221,152 +204,16 @@ def analytic_disturbance_bandwidth(beta1: float, beta2: float, dbdrop: float | N
     return wn * math.sqrt(a + math.sqrt(a * a + c))
 
 
-def _expm2_apply(A: np.ndarray, tau: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """exp(A τ) x for a 2×2 A and many τ at once (Cayley–Hamilton; repeated poles included).
-
-    With s = tr A / 2, q = √(s² − det A): exp(Aτ) = f1 I + f2 (A − sI), f1 = (e^{(s+q)τ} +
-    e^{(s−q)τ})/2, f2 = (e^{(s+q)τ} − e^{(s−q)τ})/(2q) → τ e^{sτ} as q → 0.
-    """
-    s = 0.5 * np.trace(A)
-    q = np.sqrt(complex(s * s - np.linalg.det(A)))
-    ep, em = np.exp((s + q) * tau), np.exp((s - q) * tau)
-    f1 = 0.5 * (ep + em)
-    f2 = 0.5 * (ep - em) / q if abs(q) > 1e-9 * max(1.0, abs(s)) else tau * np.exp(s * tau)
-    Ax = (A - s * np.eye(2)) @ x
-    return np.real(f1[:, None] * x[None, :] + f2[:, None] * Ax[None, :])
-
-
-def square_wave_error_linear(
-    beta1: float, beta2: float, spec: SquareWaveSpec | None = None
-) -> SquareWaveError:
-    """Exact estimation error of the linear ESO for the square-wave disturbance.
-
-    Error states (e1 = z1 − v, e2 = z2 − x_t): ė1 = e2 − β1 e1, ė2 = −β2 e1 − ẋ_t;
-    piecewise-constant x_t makes each segment a matrix exponential; the ESO starts on
-    the initial disturbance (z2(0) = x_t(0⁻) = 0, so the rise at t = 0 is the first edge).
-    """
-    spec = spec or SquareWaveSpec()
-    A = np.array([[-beta1, 1.0], [-beta2, 0.0]])
-    edges = np.concatenate(([0.0], spec.edges(), [spec.duration]))
-    state = np.zeros(2)
-    prev = 0.0
-    ts, es = [], []
-    for k in range(len(edges) - 1):
-        t0, t1 = edges[k], edges[k + 1]
-        level = float(spec.value(np.array([t0]))[0])
-        state = state + np.array([0.0, prev - level])  # e2 jumps by −(jump height)
-        prev = level
-        tau = np.arange(0.0, t1 - t0, spec.dt)
-        seg = _expm2_apply(A, tau, state)
-        ts.append(t0 + tau)
-        es.append(seg[:, 1])
-        state = _expm2_apply(A, np.array([t1 - t0]), state)[0]
-    t = np.concatenate(ts)
-    e = np.concatenate(es)
-    mask = spec.outside_windows(t)
-    return SquareWaveError(
-        max_outside_windows=float(np.abs(e[mask]).max()),
-        rms=float(np.sqrt(np.mean(e * e))),
-        max_error=float(np.abs(e).max()),
-    )
-
-
-@dataclass(frozen=True)
-class ObserverAnalysis:
-    """Linear analysis of one ESO gain choice (one channel; both channels are identical).
-
-    Attributes
-    ----------
-    gains : ESOGains
-        The gains analysed.
-    beta1, beta2 : float
-        Gains of the linear model (β2 is the linear-zone β2·δ^(α−1) for the fal ESO).
-    poles : numpy.ndarray
-        Roots of s² + β1 s + β2 (sorted, slowest last).
-    stable : bool
-        Continuous-time verdict (all poles in the open left half plane); with a
-        ``sample_time`` also the forward-Euler discrete observer's verdict.
-    natural_frequency, damping : float
-        ω_n = √β2 [rad/s], ζ = β1/(2√β2).
-    disturbance_bandwidth_rad_s : float
-        −3 dB frequency of z2/x_t from ``control.bandwidth``.
-    disturbance_bandwidth_analytic_rad_s : float
-        The closed form (cross-check).
-    slowest_time_constant_s : float
-        −1/Re(slowest pole): how long the estimate lags a disturbance change.
-    settling_time_2pct_s : float
-        2 % settling time of the z2 step response (``control.step_info``).
-    noise_gain_peak : float
-        ‖β2 s/Δ‖∞ = β2/β1 [1/s]: worst-case amplification of measured-velocity noise into z2.
-    noise_gain_peak_frequency_rad_s : float
-        Frequency of that peak (√β2).
-    noise_gain_h2 : float
-        ‖β2 s/Δ‖₂ = β2/√(2β1): RMS of z2 per unit-intensity white velocity noise.
-    square_wave : SquareWaveError
-        Exact linear square-wave estimation error (DESIGN.md §8).
-    sample_time : float or None
-        Sample time of the discrete check (forward Euler), if requested.
-    discrete_pole_radius : float or None
-        Largest |z| of I + T·A_eso (< 1 is stable).
-    """
-
-    gains: ESOGains
-    beta1: float
-    beta2: float
-    poles: np.ndarray
-    stable: bool
-    natural_frequency: float
-    damping: float
-    disturbance_bandwidth_rad_s: float
-    disturbance_bandwidth_analytic_rad_s: float
-    slowest_time_constant_s: float
-    settling_time_2pct_s: float
-    noise_gain_peak: float
-    noise_gain_peak_frequency_rad_s: float
-    noise_gain_h2: float
-    square_wave: SquareWaveError
-    sample_time: float | None = None
-    discrete_pole_radius: float | None = None
-    notes: tuple[str, ...] = field(default_factory=tuple)
-    stable_continuous: bool = True
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON form used by ``dmeda analyse observer``."""
-        return {
-            "beta1": self.gains.beta1,
-            "beta2": self.gains.beta2,
-            "alpha": self.gains.alpha,
-            "delta": self.gains.delta,
-            "linear_zone_beta2": self.beta2,
-            "poles": [[float(p.real), float(p.imag)] for p in self.poles],
-            "stable": self.stable,
-            "stable_continuous": self.stable_continuous,
-            "natural_frequency_rad_s": self.natural_frequency,
-            "damping": self.damping,
-            "disturbance_bandwidth_rad_s": self.disturbance_bandwidth_rad_s,
-            "disturbance_bandwidth_analytic_rad_s": self.disturbance_bandwidth_analytic_rad_s,
-            "slowest_time_constant_s": self.slowest_time_constant_s,
-            "settling_time_2pct_s": self.settling_time_2pct_s,
-            "noise_gain_peak": self.noise_gain_peak,
-            "noise_gain_peak_frequency_rad_s": self.noise_gain_peak_frequency_rad_s,
-            "noise_gain_h2": self.noise_gain_h2,
-            "square_wave_error_max_linear": self.square_wave.max_outside_windows,
-            "square_wave_error_rms_linear": self.square_wave.rms,
-            "sample_time": self.sample_time,
-            "discrete_pole_radius": self.discrete_pole_radius,
-            "notes": list(self.notes),
-        }
-
-
 def analyse_observer(
-    gains: ESOGains, sample_time: float | None = None, square_wave: SquareWaveSpec | None = None
+    gains: ESOGains | ESODesign, sample_time: float | None = None, square_wave: SquareWaveSpec | None = None
 ) -> ObserverAnalysis:
     """Analyse one ESO gain choice.
 
     Parameters
     ----------
-    gains : ESOGains
-        Observer gains (validated: positive and finite).
+    gains : ESOGains or ESODesign
+        Observer gains (validated: positive and finite), or an ESO design of any order
+        (:func:`dmeda_ctrl.models.eso.design_eso`).
     sample_time : float, optional
         Also check the forward-Euler discretisation ``z⁺ = z + T ż`` (unstable if T is
         too large for the fast pole: |1 + T λ| ≥ 1).
@@ -377,10 +224,22 @@ def analyse_observer(
     -------
     ObserverAnalysis
     """
+    if isinstance(gains, ESODesign):
+        if gains.order == 2 and gains.alpha[0] == 1.0:
+            res = _analyse_order2(gains.to_gains(), sample_time, square_wave)
+            return dataclasses.replace(res, design=gains, beta=(res.beta1, res.beta2))
+        return analyse_design(gains, sample_time, square_wave)
+    if not isinstance(gains, ESOGains):
+        raise AnalysisError(f"gains must be ESOGains or an ESODesign, got {type(gains).__name__}")
+    return _analyse_order2(gains, sample_time, square_wave)
+
+
+def _analyse_order2(
+    gains: ESOGains, sample_time: float | None, square_wave: SquareWaveSpec | None
+) -> ObserverAnalysis:
+    """The closed-form analysis of the second-order ESO."""
     import control
 
-    if not isinstance(gains, ESOGains):
-        raise AnalysisError(f"gains must be ESOGains, got {type(gains).__name__}")
     b1, b2 = _effective(gains)
     poles = np.roots([1.0, b1, b2]).astype(complex)
     poles = poles[np.argsort(-np.abs(poles.real))]
@@ -424,6 +283,7 @@ def analyse_observer(
         discrete_pole_radius=radius,
         notes=tuple(notes),
         stable_continuous=stable_continuous,
+        beta=(b1, b2),
     )
 
 
@@ -436,11 +296,26 @@ class ObserverSweep:
     values: np.ndarray
 
     def column(self, key: str) -> np.ndarray:
-        """One metric (a key of :meth:`ObserverAnalysis.to_dict`) over the sweep."""
+        """One metric (a key of :meth:`ObserverAnalysis.to_dict`) over the sweep.
+
+        Parameters
+        ----------
+        key : str
+            The metric.
+
+        Returns
+        -------
+        ndarray
+        """
         return np.array([a.to_dict()[key] for a in self.analyses], dtype=float)
 
     def to_dict(self) -> dict[str, Any]:
-        """Column-wise plain dict."""
+        """Column-wise plain dict.
+
+        Returns
+        -------
+        dict
+        """
         keys = (
             "beta1",
             "beta2",
@@ -456,7 +331,7 @@ class ObserverSweep:
         return out
 
 
-def _check_values(values: Sequence[float], name: str) -> np.ndarray:
+def _check_values(values: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
     arr = np.asarray(values, dtype=float).ravel()
     if arr.size == 0:
         raise AnalysisError(f"empty sweep of {name}")
@@ -466,21 +341,44 @@ def _check_values(values: Sequence[float], name: str) -> np.ndarray:
 
 
 def observer_sweep(
-    bandwidths: Sequence[float],
+    bandwidths: Sequence[float] | np.ndarray,
     alpha: float = 1.0,
     delta: float = 0.01,
     square_wave: SquareWaveSpec | None = None,
     sample_time: float | None = None,
+    *,
+    design: ESODesign | None = None,
 ) -> ObserverSweep:
-    """Analyse β1 = 2ω_o, β2 = ω_o² for each bandwidth ω_o."""
+    """Analyse the bandwidth parameterisation for each bandwidth ω_o.
+
+    Parameters
+    ----------
+    bandwidths : sequence of float
+        ω_o values [rad/s] (positive, finite).
+    alpha, delta : float
+        ``fal`` shape of the second-order ESO (β1 = 2ω_o, β2 = ω_o²).
+    square_wave : SquareWaveSpec, optional
+        Square-wave test.
+    sample_time : float, optional
+        Forward-Euler check.
+    design : ESODesign, optional
+        Sweep this design's order, b0 and ``fal`` settings instead (β_i = C(n, i) ω_o^i);
+        *alpha* and *delta* are then ignored.
+
+    Returns
+    -------
+    ObserverSweep
+    """
     arr = _check_values(bandwidths, "bandwidth")
+
+    def chosen(w: float) -> ESOGains | ESODesign:
+        if design is None:
+            return ESOGains.from_bandwidth(w, alpha=alpha, delta=delta)
+        fal = None if design.is_linear else {"alpha": list(design.alpha), "delta": design.delta}
+        return design_eso(design.order, design.b0, bandwidth=w, nonlinear=fal)
+
     res = tuple(
-        analyse_observer(
-            ESOGains.from_bandwidth(float(w), alpha=alpha, delta=delta),
-            sample_time=sample_time,
-            square_wave=square_wave,
-        )
-        for w in arr
+        analyse_observer(chosen(float(w)), sample_time=sample_time, square_wave=square_wave) for w in arr
     )
     return ObserverSweep(analyses=res, parameter="bandwidth", values=arr)
 
@@ -488,7 +386,20 @@ def observer_sweep(
 def observer_grid(
     beta1_values: Sequence[float], beta2_values: Sequence[float], square_wave: SquareWaveSpec | None = None
 ) -> dict[str, np.ndarray]:
-    """Metrics on a (β1, β2) grid: arrays of shape (len(beta1), len(beta2))."""
+    """Metrics on a (β1, β2) grid: arrays of shape (len(beta1), len(beta2)).
+
+    Parameters
+    ----------
+    beta1_values, beta2_values : sequence of float
+        Grid axes (positive).
+    square_wave : SquareWaveSpec, optional
+        Square-wave test.
+
+    Returns
+    -------
+    dict
+        Metric name -> 2-D array, plus the axes ``beta1``, ``beta2``.
+    """
     b1s = _check_values(beta1_values, "beta1")
     b2s = _check_values(beta2_values, "beta2")
     keys = (
@@ -514,6 +425,15 @@ def observer_grid(
 def parse_sweep_range(text: str) -> np.ndarray:
     """Parse ``"LO:HI:N"`` into N log-spaced values from LO to HI (inclusive).
 
+    Parameters
+    ----------
+    text : str
+        ``"LO:HI:N"``.
+
+    Returns
+    -------
+    ndarray
+
     Raises
     ------
     AnalysisError
@@ -532,6 +452,7 @@ def parse_sweep_range(text: str) -> np.ndarray:
         raise AnalysisError(f"sweep range {text!r}: LO and HI must be finite and > 0")
     if lo > hi:
         raise AnalysisError(f"empty sweep range {text!r}: LO > HI")
+    check_limit("batch", n, f"sweep range {text!r} ({n} analyses)")
     if n == 1 or lo == hi:
         return np.full(n, lo)
     return np.geomspace(lo, hi, n)
@@ -539,7 +460,26 @@ def parse_sweep_range(text: str) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Recommendation:
-    """A recommended ESO bandwidth, the rules it satisfies and the candidates' numbers."""
+    """A recommended ESO bandwidth, the rules it satisfies and the candidates' numbers.
+
+    The observer design rules:
+
+    1. estimation speed: the exact linear square-wave error outside the edge windows is
+       at most ``error_fraction`` of the edge height;
+    2. separation: ω_o ≥ ``separation`` × the fastest natural frequency of the kinematic
+       loop at ``v_ref`` (the ESO must follow the disturbance changes caused by the
+       robot's own motion);
+    3. small-signal damping: the linearised full tracking loop (with friction) has every
+       damping ratio ≥ ``min_damping``. A slow ESO lags behind the linearised yaw
+       friction F_θ/(I v_s) and erodes the lateral mode's damping (for ω_o ≈ 3–12 rad/s
+       with the paper's robot the loop is small-signal unstable and the nonlinear loop
+       settles into a friction limit cycle);
+    4. control noise: the ESO raises the controller's measured-velocity noise gain
+       ‖K S‖∞ by at most ``control_noise_increase`` over K_f.
+
+    The smallest admissible ω_o is chosen because the noise in the estimate z2 itself
+    grows as ω_o^1.5 (H2 norm β2/√(2β1) = ω_o^1.5/2).
+    """
 
     bandwidth: float
     gains: ESOGains
@@ -548,7 +488,12 @@ class Recommendation:
     table: tuple[dict[str, Any], ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form."""
+        """Plain-dict form.
+
+        Returns
+        -------
+        dict
+        """
         return {
             "bandwidth_rad_s": self.bandwidth,
             "beta1": self.gains.beta1,
@@ -564,6 +509,17 @@ def control_noise_peak(kf: float, beta1: float, beta2: float) -> float:
 
     K(s) = (K_f Δ + β2 s)/(s (s + β1)) is the controller with the ESO (u = −K y), P = 1/s;
     the controller's own direct path gives ‖K S‖∞ → K_f, the ESO adds to it.
+
+    Parameters
+    ----------
+    kf : float
+        Velocity-loop gain K_f.
+    beta1, beta2 : float
+        Observer gains.
+
+    Returns
+    -------
+    float
     """
     import control
 
@@ -590,23 +546,24 @@ def recommend_bandwidth(
 ) -> Recommendation:
     """Smallest candidate ω_o (β1 = 2ω_o, β2 = ω_o²) meeting the observer design rules.
 
-    Rules
-    -----
-    1. estimation speed: the exact linear square-wave error outside the edge windows is
-       at most ``error_fraction`` of the edge height;
-    2. separation: ω_o ≥ ``separation`` × the fastest natural frequency of the kinematic
-       loop at ``v_ref`` (the ESO must follow the disturbance changes caused by the
-       robot's own motion);
-    3. small-signal damping: the linearised full tracking loop (with friction) has every
-       damping ratio ≥ ``min_damping``. A slow ESO lags behind the linearised yaw
-       friction F_θ/(I v_s) and erodes the lateral mode's damping (for ω_o ≈ 3–12 rad/s
-       with the paper's robot the loop is small-signal unstable and the nonlinear loop
-       settles into a friction limit cycle);
-    4. control noise: the ESO raises the controller's measured-velocity noise gain
-       ‖K S‖∞ by at most ``control_noise_increase`` over K_f.
+    The rules are those of :class:`Recommendation`.
 
-    The smallest admissible ω_o is chosen because the noise in the estimate z2 itself
-    grows as ω_o^1.5 (H2 norm β2/√(2β1) = ω_o^1.5/2).
+    Parameters
+    ----------
+    config : Config, optional
+        Robot and gains (default configuration).
+    v_ref : float
+        Straight-line speed of the tracking-loop checks.
+    square_wave : SquareWaveSpec, optional
+        Square-wave test.
+    separation, error_fraction, min_damping, control_noise_increase : float
+        Thresholds of rules 2, 1, 3 and 4.
+    candidates : sequence of float
+        Bandwidths tried, smallest first.
+
+    Returns
+    -------
+    Recommendation
     """
     from dmeda_ctrl.config import default_config
 
@@ -616,31 +573,24 @@ def recommend_bandwidth(
     config = config or default_config()
     spec = square_wave or SquareWaveSpec()
     kf = min(config.dynamic.kv, config.dynamic.komega)
-    tb = float(np.abs(straight_line_kinematic_poles(config.kinematic, v_ref)).max())
-    jump = spec.amplitude * (2.0 if spec.symmetric else 1.0)
+    crit = {
+        "tracking_bandwidth_rad_s": float(
+            np.abs(straight_line_kinematic_poles(config.kinematic, v_ref)).max()
+        ),
+        "velocity_gain": kf,
+        "separation": separation,
+        "error_fraction": error_fraction,
+        "min_damping": min_damping,
+        "control_noise_increase": control_noise_increase,
+        "v_ref": v_ref,
+        "jump": spec.amplitude * (2.0 if spec.symmetric else 1.0),
+    }
     table = []
     chosen = None
     for w in sorted(_check_values(candidates, "candidates")):
         a = analyse_observer(ESOGains.from_bandwidth(float(w)), square_wave=spec)
         zeta = stability(tracking_error_model(config, v_ref=v_ref, eso=a.gains), lyapunov=False).min_damping
-        ksp = control_noise_peak(kf, a.beta1, a.beta2)
-        row = {
-            "bandwidth_rad_s": float(w),
-            "square_wave_error_linear": a.square_wave.max_outside_windows,
-            "tracking_loop_min_damping": zeta,
-            "control_noise_peak": ksp,
-            "z2_noise_peak": a.noise_gain_peak,
-            "z2_noise_h2": a.noise_gain_h2,
-            "rule_speed": a.square_wave.max_outside_windows <= error_fraction * jump,
-            "rule_separation": w >= separation * tb,
-            "rule_damping": zeta >= min_damping,
-            "rule_control_noise": ksp <= (1.0 + control_noise_increase) * kf,
-        }
-        for k in ("rule_speed", "rule_separation", "rule_damping", "rule_control_noise"):
-            row[k] = bool(row[k])
-        row["admissible"] = all(
-            row[k] for k in ("rule_speed", "rule_separation", "rule_damping", "rule_control_noise")
-        )
+        row = _candidate_row(float(w), a, zeta, control_noise_peak(kf, a.beta1, a.beta2), crit)
         table.append(row)
         if chosen is None and row["admissible"]:
             chosen = (a, row)
@@ -650,30 +600,53 @@ def recommend_bandwidth(
             "(separation, error_fraction, min_damping, control_noise_increase)"
         )
     a, row = chosen
-    w = row["bandwidth_rad_s"]
-    reasons = (
+    jump = crit.pop("jump")
+    return Recommendation(
+        bandwidth=float(row["bandwidth_rad_s"]),
+        gains=ESOGains.from_bandwidth(float(row["bandwidth_rad_s"])),
+        reasons=_reasons(a, row, spec, jump, crit),
+        table=tuple(table),
+        criteria=crit,
+    )
+
+
+_RULES = ("rule_speed", "rule_separation", "rule_damping", "rule_control_noise")
+
+
+def _candidate_row(
+    w: float, a: ObserverAnalysis, zeta: float, ksp: float, crit: dict[str, float]
+) -> dict[str, Any]:
+    """One row of the recommendation table: the candidate's numbers and the four rules."""
+    kf = crit["velocity_gain"]
+    row: dict[str, Any] = {
+        "bandwidth_rad_s": w,
+        "square_wave_error_linear": a.square_wave.max_outside_windows,
+        "tracking_loop_min_damping": zeta,
+        "control_noise_peak": ksp,
+        "z2_noise_peak": a.noise_gain_peak,
+        "z2_noise_h2": a.noise_gain_h2,
+        "rule_speed": bool(a.square_wave.max_outside_windows <= crit["error_fraction"] * crit["jump"]),
+        "rule_separation": bool(w >= crit["separation"] * crit["tracking_bandwidth_rad_s"]),
+        "rule_damping": bool(zeta >= crit["min_damping"]),
+        "rule_control_noise": bool(ksp <= (1.0 + crit["control_noise_increase"]) * kf),
+    }
+    row["admissible"] = all(row[k] for k in _RULES)
+    return row
+
+
+def _reasons(
+    a: ObserverAnalysis, row: dict[str, Any], spec: SquareWaveSpec, jump: float, crit: dict[str, float]
+) -> tuple[str, ...]:
+    """Why the chosen candidate meets each rule (one line per rule)."""
+    w, kf, inc = row["bandwidth_rad_s"], crit["velocity_gain"], crit["control_noise_increase"]
+    return (
         f"speed: square-wave error outside the {spec.edge_window:g} s windows "
-        f"{a.square_wave.max_outside_windows:.3g} m/s^2 <= {error_fraction:.0%} of the {jump:g} m/s^2 edge",
-        f"separation: omega_o = {w:g} rad/s >= {separation:g} x kinematic-loop natural frequency {tb:.3g} rad/s",
+        f"{a.square_wave.max_outside_windows:.3g} m/s^2 <= {crit['error_fraction']:.0%} of the {jump:g} m/s^2 edge",
+        f"separation: omega_o = {w:g} rad/s >= {crit['separation']:g} x kinematic-loop natural frequency "
+        f"{crit['tracking_bandwidth_rad_s']:.3g} rad/s",
         f"damping: smallest damping ratio of the linearised tracking loop {row['tracking_loop_min_damping']:.3g} "
-        f">= {min_damping:g}",
-        f"control noise: ||K S||inf = {row['control_noise_peak']:.4g} <= (1 + {control_noise_increase:g}) K_f "
-        f"= {(1 + control_noise_increase) * kf:.4g}",
+        f">= {crit['min_damping']:g}",
+        f"control noise: ||K S||inf = {row['control_noise_peak']:.4g} <= (1 + {inc:g}) K_f = {(1 + inc) * kf:.4g}",
         f"smallest admissible candidate: z2 noise grows as omega_o^1.5 (H2 = {a.noise_gain_h2:.3g}, "
         f"peak beta2/beta1 = {a.noise_gain_peak:.3g} 1/s)",
-    )
-    return Recommendation(
-        bandwidth=float(w),
-        gains=a.gains,
-        reasons=reasons,
-        table=tuple(table),
-        criteria={
-            "tracking_bandwidth_rad_s": tb,
-            "velocity_gain": kf,
-            "separation": separation,
-            "error_fraction": error_fraction,
-            "min_damping": min_damping,
-            "control_noise_increase": control_noise_increase,
-            "v_ref": v_ref,
-        },
     )

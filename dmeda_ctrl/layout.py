@@ -25,15 +25,22 @@ import math
 import re
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
-import casadi as ca
 import numpy as np
 
 from .errors import ModelError
 from .options import require_finite
 
-__all__ = ["Signal", "Layout", "layout", "NAME_PATTERN"]
+__all__ = ["Signal", "Layout", "layout", "NAME_PATTERN", "SymT"]
+
+if TYPE_CHECKING:
+    import casadi as ca
+
+    #: A CasADi symbolic expression type, SX or MX: a function taking one returns the same kind.
+    SymT = TypeVar("SymT", ca.SX, ca.MX)
+else:  # the core stays importable without loading CasADi (``import dmeda_ctrl`` is the CLI's start-up)
+    SymT = TypeVar("SymT")
 
 #: Valid signal names: C/FMI identifiers (letters, digits, underscores, not starting with a digit).
 NAME_PATTERN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -226,7 +233,7 @@ class Layout:
         try:
             return self._index[name]  # type: ignore[attr-defined, no-any-return]
         except KeyError:
-            raise self._unknown(name) from None
+            raise self._unknown(name) from None  # the KeyError is the same name, without the hint
 
     def slice(self, name: str) -> slice:
         """Slice of a group or of one signal.
@@ -294,7 +301,11 @@ class Layout:
         -------
         casadi.SX or casadi.MX
         """
-        return (kind or ca.SX).sym(name or self.name, self.size)
+        if kind is None:
+            import casadi  # deferred: the only use of CasADi in the core, see SymT above
+
+            kind = casadi.SX
+        return kind.sym(name or self.name, self.size)
 
     def split(self, vec: Any) -> dict[str, Any]:
         """Entries of *vec* by signal name (works on CasADi expressions and arrays).
@@ -359,7 +370,10 @@ class Layout:
         return vec
 
     def vector(
-        self, values: Mapping[str, float] | None = None, base: Sequence[float] | None = None, **named: float
+        self,
+        values: Mapping[str, float] | None = None,
+        base: Sequence[float] | np.ndarray | None = None,
+        **named: float,
     ) -> np.ndarray:
         """A float vector: *base* (default :attr:`defaults`) with named entries replaced.
 

@@ -2,14 +2,18 @@
 
 Modules
 -------
-plant        reduced differential-drive dynamics (DESIGN.md §3)
-derivation   Lagrange derivation of M(q), V_m, B, A, S and the reduction with S(q)
+plant        reduced differential-drive dynamics M̄ V̇ + Sᵀ(F + ε_d) = B̄ τ (paper Eq. 7-8)
+lagrange     Lagrangian mechanics of any system: T, V, D, constraints -> MechanicalModel
+mechanics    MechanicalModel: M, Christoffel C, G, B, A, S, reduced dynamics, ode(x, u, p)
+derivation   the robot's Lagrange derivation (M(q), V_m, B, A, S, the reduction with S(q))
 reference    line / circle / table reference trajectories, reference files
 disturbance  time-varying disturbance profiles and the CLI specs
-eso          linear and ``fal`` extended state observer (§4)
-kinematic    Kanayama kinematic controller and its exact time derivative (§5)
+eso          linear and ``fal`` extended state observer (paper Eq. 9-11), ESO design of any order
+adrc         linear ADRC around any ode(x, u, p) model
+kinematic    Kanayama kinematic controller and its exact time derivative (paper Eq. 12)
 velocity     pluggable velocity-controller interface and registry
-dynamic      DME-DA dynamic controller with ESO compensation
+baselines    the paper's baselines PSO-GA-PID, ACO-NN, GA-SMC
+dme_da       DME-DA dynamic (velocity) controller with ESO compensation (paper Eq. 13)
 closed_loop  plant + ESO + controllers assembled into named CasADi Functions
 simulate     compiled fixed-step RK4 and CVODES simulation, SimulationResult
 results      SimulationResult and its assembly (outputs, metrics, columns)
@@ -44,8 +48,12 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "plant_rhs",
         "lumped_disturbance",
         "control_acceleration",
+        "reduced_yaw_inertia",
     ),
-    "derivation": ("DerivedRobotModel", "derive_robot", "christoffel_matrix", "lagrange_terms"),
+    "lagrange": ("LagrangianSystem",),
+    "mechanics": ("MechanicalModel", "christoffel_matrix", "lagrange_terms", "kkt_solution"),
+    "derivation": ("DerivedRobotModel", "derive_robot"),
+    "adrc": ("ADRCLoop", "ADRCSimulation", "adrc_controller", "controller_gains"),
     "reference": (
         "REFERENCE_NAMES",
         "TABLE_KEYS",
@@ -82,7 +90,17 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "tracking_metrics",
     ),
     "plots": ("tracking_figure", "comparison_figure", "disturbance_figure", "save_figure"),
-    "eso": ("ESO_STATE_NAMES", "ESOModel", "eso_model", "eso_rhs", "fal", "eso_error_poles"),
+    "eso": (
+        "ESO_STATE_NAMES",
+        "ESOModel",
+        "eso_model",
+        "eso_rhs",
+        "fal",
+        "eso_error_poles",
+        "ESODesign",
+        "design_eso",
+        "bandwidth_gains",
+    ),
     "kinematic": (
         "KinematicModel",
         "kinematic_model",
@@ -103,7 +121,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "available_velocity_controllers",
         "nominal_input_matrix",
     ),
-    "dynamic": ("DME_DA_PARAM_NAMES", "dme_da_controller", "dme_da_torque"),
+    "dme_da": ("DME_DA_PARAMETERS", "DME_DA_PARAM_NAMES", "dme_da_controller", "dme_da_torque"),
     "closed_loop": (
         "ClosedLoopOptions",
         "ClosedLoop",

@@ -38,11 +38,29 @@ __all__ = [
     "planner",
     "planner_class",
     "HEURISTICS",
+    "ORACLE",
+    "ORACLE_LABEL",
+    "LOCAL_SEARCHES",
+    "canonical_heuristic",
+    "heuristic_label",
     "make_rng",
 ]
 
-#: η choices of the ant planners (DESIGN.md §6, §10).
-HEURISTICS = ("local", "goal", "field")
+#: η choices of the ant planners.  From the goal's position alone (h = octile distance to
+#: the goal, obstacles ignored): ``detour`` η = 1/(max(d_ij + h_j − h_i, 0) + ε), the
+#: octile detour of the step (the default), and ``goal`` η = 1/(d_ij + h_j); ``local`` is
+#: the paper's η = 1/d_ij; ``cost-to-go`` is the oracle (below).
+HEURISTICS = ("detour", "goal", "local", "cost-to-go")
+#: The oracle heuristic: exact cost-to-go from one backward whole-map Dijkstra.  It answers
+#: the planning question before the colony starts, so it is never a default and every
+#: table that shows it carries :data:`ORACLE_LABEL`.
+ORACLE = "cost-to-go"
+#: Old names accepted for a heuristic.
+HEURISTIC_ALIASES = {"field": ORACLE}
+#: How tables label a planner run with :data:`ORACLE`.
+ORACLE_LABEL = "guided by an exact whole-map search"
+#: Local searches of the ant planners (applied before the pheromone deposit).
+LOCAL_SEARCHES = ("none", "window", "shortcut")
 
 #: Algorithm name -> planner class (lazy "module:Class" entries keep importing the base cheap).
 PLANNERS: Registry[type[Planner]] = Registry("planner")
@@ -119,6 +137,8 @@ class PlanResult:
         Euclidean length of ``smoothed_path``.
     time_ms : float
         Wall-clock planning time including set-up and post-processing.
+    cpu_ms : float
+        Process CPU time of the same span (less sensitive to other jobs on a shared machine).
     algorithm, heuristic : str
         Planner name and the heuristic it used.
     iterations : int
@@ -146,9 +166,16 @@ class PlanResult:
     seed: int | None = None
     pheromone: np.ndarray | None = field(default=None, repr=False, compare=False)
     info: dict = field(default_factory=dict)
+    cpu_ms: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict (``length``/``smoothed_length`` are ``None`` when not found)."""
+        """JSON-ready dict (``length``/``smoothed_length`` are ``None`` when not found).
+
+        Returns
+        -------
+        dict[str, Any]
+            JSON-ready mapping.
+        """
         out = asdict(self)
         out.pop("pheromone")
         out["path"] = [list(c) for c in self.path]
@@ -187,6 +214,7 @@ class Planner:
 
     name: str = "planner"
     Options: type = object
+    options: Any
     default_termination: Termination = Termination(max_iterations=100, stagnation=20)
 
     def __init__(
@@ -198,7 +226,7 @@ class Planner:
         if isinstance(options, self.Options) and not overrides:
             self.options = options
         else:
-            base = asdict(options) if isinstance(options, self.Options) else dict(options or {})
+            base = asdict(options) if isinstance(options, self.Options) else dict(options or {})  # type: ignore[call-overload]
             self.options = from_mapping(self.Options, base, where=f"{self.name} options", **overrides)
         if termination is None:
             termination = self.default_termination
@@ -218,7 +246,13 @@ class Planner:
 
     def warm_up(self) -> Planner:
         """Solve a 3x3 problem once so the compiled kernels are loaded (numba compile or cache
-        load), so that a following ``solve`` measures planning, not loading. Returns self."""
+        load), so that a following ``solve`` measures planning, not loading. Returns self.
+
+        Returns
+        -------
+        Planner
+            This planner.
+        """
         from .grid import grid_map
 
         self.solve(PlanningProblem(grid_map(np.zeros((3, 3))), (0, 0), (2, 2)), seed=0)
@@ -240,6 +274,11 @@ class Planner:
             Seed of the run (same seed -> same result).
         pheromone : numpy.ndarray, optional
             Warm-start pheromone ``(n_cells, K)`` for colony planners (ignored by others).
+
+        Returns
+        -------
+        PlanResult
+            Path, raw and smoothed lengths, timings, history and algorithm info.
         """
         from .postprocess import path_length_indices, remove_loops, shortcut
 
@@ -252,6 +291,7 @@ class Planner:
                 raise ConfigError(f"pheromone must have shape {grid.neighbours.shape}, got {pheromone.shape}")
         rng = make_rng(seed)
         t0 = time.perf_counter()
+        c0 = time.process_time()
         if problem.start == problem.goal:
             raw = RawPlan(np.array([problem.start_index], dtype=np.int64))
         else:
@@ -267,6 +307,7 @@ class Planner:
         else:
             cells, way_cells, length, smooth = [], [], math.inf, math.inf
         elapsed = (time.perf_counter() - t0) * 1000.0
+        cpu = (time.process_time() - c0) * 1000.0
         return PlanResult(
             found=found,
             path=cells,
@@ -281,6 +322,7 @@ class Planner:
             seed=seed if isinstance(seed, (int, np.integer)) else None,
             pheromone=raw.pheromone,
             info=dict(raw.info),
+            cpu_ms=cpu,
         )
 
     def __repr__(self) -> str:
@@ -288,7 +330,18 @@ class Planner:
 
 
 def planner_class(name: str) -> type[Planner]:
-    """The planner class registered under *name* (:class:`ConfigError` with "did you mean")."""
+    """The planner class registered under *name* (:class:`ConfigError` with "did you mean").
+
+    Parameters
+    ----------
+    name : str
+        A name of :data:`PLANNERS` (aliases allowed).
+
+    Returns
+    -------
+    type[Planner]
+        The class.
+    """
     return PLANNERS[name]
 
 
@@ -304,17 +357,121 @@ def planner(
     --------
     >>> p = planner("mmas", n_ants=8, heuristic="goal")            # doctest: +SKIP
     >>> result = p.solve(PlanningProblem(grid, (0, 0), (9, 9)), seed=1)   # doctest: +SKIP
+
+    Parameters
+    ----------
+    name : str
+        A name of :data:`PLANNERS`.
+    options : Any
+        Options instance or mapping (unknown keys raise with "did you mean").
+    termination : Termination | Mapping[str, Any] | None
+        Stopping rule (default: the algorithm's).
+    **overrides
+        Option values as keywords.
+
+    Returns
+    -------
+    Planner
+        The planner.
     """
     return planner_class(name)(options, termination, **overrides)
 
 
-def check_heuristic(value: str) -> str:
-    """Validate an ant heuristic name."""
+def canonical_heuristic(value: str) -> str:
+    """The canonical name of an ant heuristic (aliases resolved).
+
+    Parameters
+    ----------
+    value : str
+        A name of :data:`HEURISTICS` or an alias (``field`` -> ``cost-to-go``).
+
+    Returns
+    -------
+    str
+        The canonical name.
+
+    Raises
+    ------
+    ConfigError
+        Unknown name (with "did you mean").
+    """
+    value = HEURISTIC_ALIASES.get(value, value)
     if value not in HEURISTICS:
-        check_unknown([value], HEURISTICS, "heuristics")
+        check_unknown([value], (*HEURISTICS, *HEURISTIC_ALIASES), "heuristics")
     return value
 
 
+def check_heuristic(value: str) -> str:
+    """Validate an ant heuristic name; returns the canonical name (see :func:`canonical_heuristic`).
+
+    Parameters
+    ----------
+    value : str
+        Heuristic name.
+
+    Returns
+    -------
+    str
+        The canonical name.
+    """
+    return canonical_heuristic(value)
+
+
+def check_local_search(value: str | bool) -> str:
+    """Validate a local-search name (``True``/``False`` mean ``window``/``none``).
+
+    Parameters
+    ----------
+    value : str or bool
+        One of :data:`LOCAL_SEARCHES`.
+
+    Returns
+    -------
+    str
+        The name.
+    """
+    if isinstance(value, bool):
+        return "window" if value else "none"
+    if value not in LOCAL_SEARCHES:
+        check_unknown([value], LOCAL_SEARCHES, "local searches")
+    return str(value)
+
+
+def heuristic_label(heuristic: str, local_search: str = "none") -> str:
+    """Table label of a heuristic (+ local search); the oracle carries :data:`ORACLE_LABEL`.
+
+    Parameters
+    ----------
+    heuristic : str
+        Heuristic name (aliases allowed; ``none`` for planners without one).
+    local_search : str
+        Local-search name.
+
+    Returns
+    -------
+    str
+        E.g. ``"goal + window LS"`` or ``"cost-to-go (guided by an exact whole-map search)"``.
+    """
+    name = HEURISTIC_ALIASES.get(heuristic, heuristic)
+    text = f"{name} ({ORACLE_LABEL})" if name == ORACLE else name
+    if local_search not in ("none", "", None):
+        text += f" + {local_search} LS"
+    return text
+
+
 def cells_of(grid: GridMap, path: Sequence[int]) -> list[tuple[int, ...]]:
-    """Coordinates of a linear-index path."""
+    """Coordinates of a linear-index path.
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+    path : sequence of int
+        Linear indices.
+
+    Returns
+    -------
+    list of tuple
+        Cells.
+    """
     return grid.cells(path)
