@@ -9,6 +9,11 @@ temporary file and renames it onto the cache entry (atomic on POSIX).  Without a
 (or if compilation fails) the original Function is returned — it runs in CasADi's virtual
 machine, slower but identical — and a :class:`RuntimeWarning` says so.
 
+:func:`compile_cached` goes one step further for Functions that are expensive to *build*
+(the simulator's ``mapaccum`` chunk): the library is looked up under a *recipe* key — a
+digest of what the Function is made from (the serialised model Functions, the step, the
+builder's source) — so a cached library is loaded without building the Function at all.
+
 Cache folder: ``$DMEDA_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/dmeda_ctrl/casadi``
 (default ``~/.cache/dmeda_ctrl/casadi``), else a folder in the system temp directory.
 """
@@ -23,11 +28,14 @@ import tempfile
 import time
 import warnings
 from dataclasses import dataclass
+from collections.abc import Callable
 from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["CompiledFunction", "compile_function", "cache_dir", "DEFAULT_FLAGS"]
+from dmeda_ctrl.errors import ModelError
+
+__all__ = ["CompiledFunction", "compile_function", "compile_cached", "cache_dir", "DEFAULT_FLAGS"]
 
 #: Default compiler flags.
 DEFAULT_FLAGS = ("-O2",)
@@ -59,7 +67,14 @@ class CompiledFunction:
 
 
 def cache_dir() -> Path:
-    """The folder holding compiled libraries (created if needed)."""
+    """The folder holding compiled libraries (created if needed).
+
+    Returns
+    -------
+    Path
+        ``$DMEDA_CACHE_DIR``, else ``$XDG_CACHE_HOME/dmeda_ctrl/casadi``, else a folder in the
+        system temp directory.
+    """
     env = os.environ.get("DMEDA_CACHE_DIR")
     if env:
         base = Path(env)
@@ -91,6 +106,40 @@ def _fallback(f: ca.Function, reason: str, start: float) -> CompiledFunction:
     return CompiledFunction(f, False, False, time.perf_counter() - start)
 
 
+def _build_library(f: ca.Function, code: str, cc: str, flags: tuple[str, ...], target: Path) -> str | None:
+    """Compile *code* (the C of *f*) into *target* atomically; returns an error text or None."""
+    name = f.name()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=target.parent, prefix=".build_") as tmp:
+        src = Path(tmp) / f"{name}.c"
+        src.write_text(code, encoding="utf-8")
+        lib = Path(tmp) / f"{name}.so"
+        cmd = [cc, *flags, "-fPIC", "-shared", str(src), "-o", str(lib), "-lm"]
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            return f"compiler failed ({exc})"
+        if proc.returncode != 0:
+            first = (proc.stderr.strip().splitlines() or ["?"])[0]
+            return f"compilation failed: {first}"
+        os.replace(lib, target)
+    return None
+
+
+def _code(f: ca.Function) -> str:
+    gen = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
+    gen.add(f)
+    return str(gen.dump())
+
+
+def _load(f_name: str, target: Path, start: float, cached: bool) -> CompiledFunction | None:
+    try:
+        ext = ca.external(f_name, str(target))
+    except RuntimeError:
+        return None
+    return CompiledFunction(ext, True, cached, time.perf_counter() - start, target)
+
+
 def compile_function(
     f: ca.Function, flags: tuple[str, ...] = DEFAULT_FLAGS, directory: str | os.PathLike[str] | None = None
 ) -> CompiledFunction:
@@ -114,30 +163,63 @@ def compile_function(
     if cc is None:
         return _fallback(f, "no C compiler found", start)
     name = f.name()
-    gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-    gen.add(f)
-    code = gen.dump()
+    code = _code(f)
     key = hashlib.sha256("\0".join([code, cc, *flags, ca.__version__]).encode()).hexdigest()[:24]
     folder = Path(directory) if directory is not None else cache_dir()
     target = folder / f"{name}_{key}.so"
     cached = target.is_file()
     if not cached:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=folder, prefix=".build_") as tmp:
-            src = Path(tmp) / f"{name}.c"
-            src.write_text(code, encoding="utf-8")
-            lib = Path(tmp) / f"{name}.so"
-            cmd = [cc, *flags, "-fPIC", "-shared", str(src), "-o", str(lib), "-lm"]
-            try:
-                proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-            except (OSError, subprocess.TimeoutExpired) as exc:
-                return _fallback(f, f"compiler failed ({exc})", start)
-            if proc.returncode != 0:
-                first = (proc.stderr.strip().splitlines() or ["?"])[0]
-                return _fallback(f, f"compilation failed: {first}", start)
-            os.replace(lib, target)
-    try:
-        ext = ca.external(name, str(target))
-    except RuntimeError as exc:
-        return _fallback(f, f"cannot load {target.name} ({exc})", start)
-    return CompiledFunction(ext, True, cached, time.perf_counter() - start, target)
+        error = _build_library(f, code, cc, flags, target)
+        if error is not None:
+            return _fallback(f, error, start)
+    loaded = _load(name, target, start, cached)
+    return loaded if loaded is not None else _fallback(f, f"cannot load {target.name}", start)
+
+
+def compile_cached(
+    name: str,
+    recipe: str,
+    build: Callable[[], ca.Function],
+    flags: tuple[str, ...] = DEFAULT_FLAGS,
+    directory: str | os.PathLike[str] | None = None,
+) -> CompiledFunction:
+    """Load the library compiled earlier for *recipe*, or build the Function and compile it.
+
+    Parameters
+    ----------
+    name : str
+        Name of the Function *build* returns (the C symbol).
+    recipe : str
+        Everything the Function is made from, as text (it is hashed with the compiler, the
+        flags and the CasADi version).  Two recipes must be equal only if the Functions are.
+    build : callable
+        ``build() -> casadi.Function``, called only when no library is cached (or no
+        compiler is available: the built Function then runs in the CasADi VM).
+    flags : tuple of str
+        Compiler flags.
+    directory : path-like, optional
+        Cache folder; default :func:`cache_dir`.
+
+    Returns
+    -------
+    CompiledFunction
+    """
+    start = time.perf_counter()
+    cc = _compiler()
+    if cc is None:
+        return _fallback(build(), "no C compiler found", start)
+    key = hashlib.sha256("\0".join([recipe, cc, *flags, ca.__version__]).encode()).hexdigest()[:24]
+    folder = Path(directory) if directory is not None else cache_dir()
+    target = folder / f"{name}_r{key}.so"
+    if target.is_file():
+        loaded = _load(name, target, start, True)
+        if loaded is not None:
+            return loaded
+    f = build()
+    if f.name() != name:
+        raise ModelError(f"compile_cached: build() returned {f.name()!r}, expected {name!r}")
+    error = _build_library(f, _code(f), cc, flags, target)
+    if error is not None:
+        return _fallback(f, error, start)
+    loaded = _load(name, target, start, False)
+    return loaded if loaded is not None else _fallback(f, f"cannot load {target.name}", start)

@@ -1,9 +1,12 @@
 """What a closed-loop simulation returns, assembled in one place for every simulation path.
 
-:func:`assemble_result` turns integrated states into a :class:`SimulationResult`: it
-evaluates the closed loop's output Function at every sample (chunked, zero-copy), computes
-the tracking metrics and names every column from the closed loop's layouts.  The native
-simulator (:mod:`.simulate`) and the co-simulation master use it alike.
+:func:`record_result` turns the record of the compiled fixed-step simulator (states and
+outputs of every sample, :mod:`.fixed_step`) into a :class:`SimulationResult` without any
+re-evaluation; :func:`assemble_result` does the same for integrated states alone (CVODES,
+the co-simulation master): it evaluates the closed loop's output Function at every sample
+(chunked, zero-copy).  Both compute the tracking metrics with the streaming
+:class:`~.run_metrics.MetricsAccumulator` from the recorded frame errors and name every
+column from the closed loop's layouts.
 """
 
 from __future__ import annotations
@@ -19,11 +22,21 @@ from dmeda_ctrl.errors import ModelError
 from dmeda_ctrl.io import atomic_path
 
 from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
-from .compiled import compile_function
+from .compiled import compile_cached
 from .evaluate import call_into
-from .metrics import TrackingMetrics, tracking_metrics
+from .fixed_step import loop_digest
+from .metrics import TrackingMetrics
+from .run_metrics import MetricsAccumulator
 
-__all__ = ["SimulationResult", "assemble_result", "output_function", "evaluate_outputs"]
+__all__ = [
+    "SimulationResult",
+    "assemble_result",
+    "record_result",
+    "output_function",
+    "cached_output_function",
+    "evaluate_outputs",
+    "run_metrics",
+]
 
 #: SimulationResult attribute -> group of CLOSED_LOOP_OUTPUTS naming its columns.
 _SERIES_GROUPS = (
@@ -182,8 +195,45 @@ def output_function(
     casadi.Function
     """
     fun = loop.core_outputs if core else loop.outputs
-    mapped = fun.map("sim_core_outputs" if core else "sim_outputs", "serial", int(samples), [2], [])
-    return compile_function(mapped, directory=cache_directory).function if compile else mapped
+    name = "sim_core_outputs" if core else "sim_outputs"
+
+    def build() -> ca.Function:
+        return fun.map(name, "serial", int(samples), [2], [])
+
+    if not compile:
+        return build()
+    recipe = f"outputs|{loop_digest(loop)}|core={core}|samples={int(samples)}"
+    return compile_cached(name, recipe, build, directory=cache_directory).function
+
+
+_OUTPUTS: dict[tuple[str, int, bool, bool], ca.Function] = {}
+
+
+def cached_output_function(loop: ClosedLoop, samples: int = 2000, compile: bool = True, core: bool = False) -> ca.Function:
+    """:func:`output_function`, kept in memory per closed-loop content (no rebuild per call).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop.
+    samples : int
+        Points per call.
+    compile : bool
+        Compile (cached) to native code.
+    core : bool
+        Map the core outputs.
+
+    Returns
+    -------
+    casadi.Function
+    """
+    key = (loop_digest(loop), int(samples), bool(compile), bool(core))
+    fun = _OUTPUTS.get(key)
+    if fun is None:
+        if len(_OUTPUTS) > 32:
+            _OUTPUTS.clear()
+        fun = _OUTPUTS[key] = output_function(loop, samples, compile=compile, core=core)
+    return fun
 
 
 def evaluate_outputs(
@@ -282,12 +332,9 @@ def assemble_result(
     SimulationResult
     """
     if outputs is None:
-        outputs = output_function(loop, min(times.size, 10_000), compile=False, core=applied is not None)
+        outputs = cached_output_function(loop, 2000, compile=False, core=applied is not None)
     sig = evaluate_outputs(loop, outputs, states, times, p, noise, applied)
-    edges = loop.disturbance.profile.edges_until(times[-1])
-    metrics = tracking_metrics(
-        times, states[:, :5], sig["ref"], z2=sig["z2"], xt=sig["xt"], edges=edges, commands=sig["vc"]
-    )
+    metrics = run_metrics(loop, times, states, sig)
     applied_tau = sig["tau_applied"] if torques is None else torques
     commanded = sig["tau"] if torques is None else torques
     return SimulationResult(
@@ -302,5 +349,71 @@ def assemble_result(
         xt=sig["xt"],
         errors=sig["e"],
         metrics=metrics,
+        meta=meta,
+    )
+
+
+def run_metrics(
+    loop: ClosedLoop, times: np.ndarray, states: np.ndarray, signals: dict[str, np.ndarray]
+) -> TrackingMetrics:
+    """Tracking metrics of one run from its states and output signals (streaming definitions).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop (its disturbance edges set the estimation windows).
+    times : ndarray (N,)
+        Sample times.
+    states : ndarray (N, >= 5)
+        States (plant states first).
+    signals : dict
+        Output group -> array (N, size): ``ref``, ``e``, ``z2``, ``xt``, ``vc``.
+
+    Returns
+    -------
+    TrackingMetrics
+    """
+    acc = MetricsAccumulator(times[0], loop.disturbance.profile.edges_until(times[-1]))
+    acc.add(
+        times, states, signals["ref"], signals["e"], z2=signals["z2"], xt=signals["xt"], commands=signals["vc"]
+    )
+    return acc.result()
+
+
+def record_result(
+    loop: ClosedLoop, times: np.ndarray, record: dict[str, np.ndarray], meta: dict[str, Any]
+) -> SimulationResult:
+    """The :class:`SimulationResult` of a fixed-step record (row k = sample k, no re-evaluation).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The simulated closed loop.
+    times : ndarray (N,)
+        Sample times.
+    record : dict
+        ``states`` and every output group of :data:`~.closed_loop.CLOSED_LOOP_OUTPUTS`
+        (arrays (N, size); :func:`~.fixed_step.integrate`).
+    meta : dict
+        Run metadata.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    states = record["states"]
+    sig = record
+    return SimulationResult(
+        t=times,
+        states=states,
+        state_names=loop.state_names[: states.shape[1]],
+        refs=sig["ref"],
+        commands=sig["vc"],
+        torques=sig["tau_applied"],
+        torque_commands=sig["tau"],
+        z2=sig["z2"],
+        xt=sig["xt"],
+        errors=sig["e"],
+        metrics=run_metrics(loop, times, states, sig),
         meta=meta,
     )

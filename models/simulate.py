@@ -1,275 +1,214 @@
 """Simulation of a :class:`~.closed_loop.ClosedLoop`: fast fixed-step RK4 or accurate CVODES.
 
 Fixed step (``method="rk4"``)
-    One classical RK4 step Function of the closed loop, ``mapaccum``-ed over a chunk of
-    steps and compiled once to native code (:func:`~.compiled.compile_function`, cached on
-    disk; CasADi VM fallback without a compiler).  Long runs are split into chunks so the
-    memory stays bounded.  The last RK4 stage of a step is evaluated an instant
-    (1e-9·dt) before the step's end, so a disturbance edge on the time grid takes effect
-    exactly at the step it starts (not a quarter step early); edges between grid points cost
-    O(dt) as in any fixed-step scheme.  The measurement-noise sample is held over each step.  An
-    actuation delay is exact here: the commanded torque sampled at the start of each step
-    (or the kinematic command, ``delay_signal="command"``) goes through a shift register of
-    ``D = round(delay/dt)`` steps, filled at ``t0`` with the initial value (constant
-    history); only the core states and the applied value are stored per step, so memory
-    does not grow with D.  ``delay_method="pade"`` integrates the Padé model of
-    ``ClosedLoop.f`` instead.
+    The compiled, cached chunk simulator of :mod:`.fixed_step`: one classical RK4 step
+    ``mapaccum``-ed over chunks of steps, recording each sample's states *and* outputs, so
+    a run is the integration plus a streaming metric pass (:mod:`.run_metrics`).  The
+    simulator is built once per closed loop, step, chunking and delay method (a repeated
+    ``simulate`` does not rebuild it; a new process loads the compiled library from disk).
+    The last RK4 stage of a step is evaluated an instant (1e-9·dt) before the step's end,
+    so a disturbance edge on the time grid takes effect exactly at the step it starts; edges
+    between grid points cost O(dt) as in any fixed-step scheme.  The measurement-noise sample
+    is held over each step.  An actuation delay is exact (shift register of
+    ``D = round(delay/dt)`` steps filled at ``t0`` with the initial value, constant history);
+    ``delay_method="pade"`` integrates the Padé model of ``ClosedLoop.f`` instead.
 Accurate (``method="cvodes"``)
     CasADi's CVODES integrator on ``ClosedLoop.f`` (delay as Padé approximant; no noise),
-    integrated piecewise between the jump times of the disturbance profile so that the
-    square wave's discontinuities never sit inside an integration interval.
+    integrated piecewise between the jump times of the disturbance profile (so the square
+    wave's discontinuities never sit inside an integration interval) and in pieces of
+    output samples, each checked as it comes.  Bounded work: at most ``max_steps`` internal
+    steps between two output samples and ``wall_time`` seconds in all
+    (``$DMEDA_CVODES_WALL_TIME``, default 600 s), each with a one-line error.
+Validity
+    Every run is watched by the divergence monitor (:mod:`.monitor`): a run that diverges or
+    whose fixed step is unstable raises :class:`~dmeda_ctrl.errors.DivergenceError` (never
+    a result of garbage).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from pathlib import Path
+import os
+import time
+import weakref
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from dmeda_ctrl.errors import ModelError, SimulationError
+from dmeda_ctrl.errors import ConfigError, DivergenceError, ModelError, SimulationError
+from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import require_positive
 from dmeda_ctrl.rng import make_rng
 
 from .closed_loop import ClosedLoop
-from .compiled import compile_function
-from .evaluate import call_into
-from .integrators import rk4_expr, rk4_step
-from .results import SimulationResult, assemble_result, output_function
+from .fixed_step import DELAY_METHODS, FixedStepSimulator, fixed_step_simulator, initial_state, integrate
+from .integrators import rk4_step
+from .monitor import DivergenceMonitor, MonitorOptions, divergence_monitor
+from .results import SimulationResult, assemble_result, cached_output_function, output_function, record_result
 
 __all__ = [
     "SimulationResult",
     "simulate",
+    "check_run",
     "rk4_step",
     "FixedStepSimulator",
     "fixed_step_simulator",
     "output_function",
-]  # SimulationResult, rk4_step, output_function re-exported for users
+    "CVODES_MAX_STEPS",
+    "cvodes_wall_time",
+]  # SimulationResult, rk4_step, output_function, fixed_step_simulator re-exported for users
 
 _METHODS = ("rk4", "cvodes")
-_DELAY_METHODS = ("shift", "pade")
-#: Doubles per chunk of stored states (bounds the memory of long runs).
-_CHUNK_DOUBLES = 2_000_000
+#: Default bound on CVODES' internal steps between two output samples.
+CVODES_MAX_STEPS = 100_000
+#: Output samples per CVODES call (the granularity of the checks and of the wall-time limit).
+_CVODES_PIECE = 500
+_INTEGRATORS: weakref.WeakKeyDictionary[ClosedLoop, dict[tuple[Any, ...], ca.Function]] = (
+    weakref.WeakKeyDictionary()
+)
 
 
-def _shift_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
-    """RK4 step on ``[x_core; buffer]`` with the delayed signal shifted by *n_shift* steps.
+def cvodes_wall_time() -> float:
+    """Wall-time limit of one CVODES run [s]: ``$DMEDA_CVODES_WALL_TIME``, default 600.
 
-    Returns ``(x, t, p, noise) -> (x_next, y)`` with ``y = [x_core_next; applied]``, the
-    applied (delayed) value being the one used during this step.
+    Returns
+    -------
+    float
     """
-    n, w = loop.n_core, loop.delay_width
-    xb = ca.SX.sym("x", n + w * n_shift)
-    t, p, noise = ca.SX.sym("t"), ca.SX.sym("p", loop.p0.size), ca.SX.sym("noise", 2)
-    xk, buf = xb[:n], xb[n:]
-    applied = buf[0:w]
-    _, fresh = loop.core(xk, t, p, noise, applied)
-    x_next = rk4_expr(lambda xx, tt: loop.core(xx, tt, p, noise, applied)[0], xk, t, dt)
-    out = ca.vertcat(x_next, buf[w:], fresh)
-    return ca.Function(
-        "rk4_shift_step",
-        [xb, t, p, noise],
-        [out, ca.vertcat(x_next, applied)],
-        ["x", "t", "p", "noise"],
-        ["x_next", "y"],
-        {"cse": True},
-    )
+    env = os.environ.get("DMEDA_CVODES_WALL_TIME", "").strip()
+    if not env:
+        return 600.0
+    try:
+        return require_positive("DMEDA_CVODES_WALL_TIME", float(env))
+    except ValueError:
+        raise ConfigError(f"DMEDA_CVODES_WALL_TIME must be a number of seconds > 0, got {env!r}") from None
 
 
-@dataclass(frozen=True, eq=False)
-class FixedStepSimulator:
-    """A compiled chunk of fixed RK4 steps of one closed loop.
-
-    Attributes
-    ----------
-    chunk : casadi.Function
-        ``sim_chunk(x0, t[1×M], p, noise[2×M]) -> (x_last, Y[k×M])``: the integrator state
-        after the chunk and the recorded values after each step (the states; with a shift
-        register the core states and the applied delayed signal, so the register itself is
-        never stored per step).
-    step : casadi.Function
-        The single step ``(x, t, p, noise) -> x_next`` (shift register: ``(x_next, y)``).
-    outputs : casadi.Function
-        ``loop.outputs`` (``loop.core_outputs`` with a shift register) mapped over
-        *steps_per_chunk* samples (compiled).
-    dt : float
-    steps_per_chunk : int
-    n_shift : int
-        Delay in steps (0: no shift register).
-    compiled : bool
-    compile_seconds : float
-    """
-
-    chunk: ca.Function
-    step: ca.Function
-    outputs: ca.Function
-    dt: float
-    steps_per_chunk: int
-    n_shift: int
-    compiled: bool
-    compile_seconds: float
-
-
-def fixed_step_simulator(
-    loop: ClosedLoop,
-    dt: float = 1e-3,
-    delay_method: str = "shift",
-    compile: bool = True,
-    steps_per_chunk: int | None = None,
-    cache_directory: str | Path | None = None,
-) -> FixedStepSimulator:
-    """Build (and compile) the chunked RK4 integrator of *loop*.
+def check_run(duration: Any, dt: Any, method: str = "rk4", delay: float = 0.0) -> tuple[float, float, int]:
+    """Validate a run's time settings before any work; returns ``(duration, dt, steps)``.
 
     Parameters
     ----------
-    loop : ClosedLoop
+    duration : float
+        Simulated time [s] (> 0).
     dt : float
-        Step [s].
-    delay_method : {"shift", "pade"}
-        How an actuation delay is represented (module docstring).
-    compile : bool
-        Compile to native code (default) or run in the CasADi VM.
-    steps_per_chunk : int, optional
-        Steps per compiled chunk (default: bounded by the stored-state memory, ≤ 10 000).
-    cache_directory : path-like, optional
-        Folder of the compiled libraries (default :func:`~.compiled.cache_dir`).
+        Step / output interval [s] (> 0, smaller than *duration*).
+    method : {"rk4", "cvodes"}
+        Integration method.
+    delay : float
+        Actuation delay of the closed loop [s] (must be shorter than *duration*).
+
+    Returns
+    -------
+    tuple
+        ``(duration, dt, n_steps)``.
+
+    Raises
+    ------
+    ConfigError, ModelError, LimitError
+        Non-positive or non-finite values, unknown method, ``dt ≥ duration``,
+        ``delay ≥ duration``, more samples than the ``samples`` limit.
     """
-    if delay_method not in _DELAY_METHODS:
-        raise ModelError(f"delay_method must be one of {', '.join(_DELAY_METHODS)}, got {delay_method!r}")
-    n_shift = 0
-    if loop.options.delay > 0 and delay_method == "shift":
-        n_shift = max(1, int(round(loop.options.delay / dt)))
-        step = _shift_step(loop, dt, n_shift)
-        acc_step = step
-    else:
-        step = rk4_step(loop.f_noisy, dt)
-        xs_ = [ca.SX.sym(step.name_in(i), step.sparsity_in(i)) for i in range(4)]
-        nxt = step(*xs_)
-        acc_step = ca.Function("rk4_rec_step", xs_, [nxt, nxt])
-    n_x = step.numel_in(0)
-    m = steps_per_chunk or int(min(10_000, max(100, _CHUNK_DOUBLES // n_x)))
-    acc = acc_step.mapaccum("sim_chunk_acc", m, 1)
-    xs, ts = ca.MX.sym("x0", n_x), ca.MX.sym("t", 1, m)
-    ps, ns = ca.MX.sym("p", step.sparsity_in(2)), ca.MX.sym("noise", 2, m)
-    xall, yall = acc(xs, ts, ca.repmat(ps, 1, m), ns)
-    chunk = ca.Function(
-        "sim_chunk", [xs, ts, ps, ns], [xall[:, m - 1], yall], ["x0", "t", "p", "noise"], ["x_last", "Y"]
-    )
-    seconds, compiled = 0.0, False
-    if compile:
-        res = compile_function(chunk, directory=cache_directory)
-        chunk, compiled, seconds = res.function, res.compiled, res.seconds
-    outputs = output_function(loop, m, compile=compile, cache_directory=cache_directory, core=n_shift > 0)
-    return FixedStepSimulator(
-        chunk=chunk,
-        step=step,
-        outputs=outputs,
-        dt=float(dt),
-        steps_per_chunk=m,
-        n_shift=n_shift,
-        compiled=compiled,
-        compile_seconds=seconds,
-    )
-
-
-def _validate(duration: Any, dt: Any, method: str) -> tuple[float, float]:
     duration = require_positive("duration", duration)
     dt = require_positive("dt", dt)
     if method not in _METHODS:
         raise ModelError(f"method must be one of {', '.join(_METHODS)}, got {method!r}")
-    if dt > duration:
-        raise ModelError(f"dt ({dt:g} s) must not exceed the duration ({duration:g} s)")
-    return duration, dt
+    if dt >= duration:
+        raise ModelError(f"dt ({dt:g} s) must be smaller than the duration ({duration:g} s)")
+    if delay >= duration:
+        raise ModelError(f"the delay ({delay:g} s) must be shorter than the duration ({duration:g} s)")
+    n_steps = duration / dt - 1e-9
+    check_limit("samples", n_steps + 1, f"a simulation of {duration:g} s at dt = {dt:g} s")
+    return duration, dt, int(math.ceil(n_steps))
 
 
-def _noise_samples(loop: ClosedLoop, n_steps: int, seed: Any) -> np.ndarray | None:
-    level = loop.options.noise
-    if level == 0:
+def _vectors(
+    loop: ClosedLoop, p: Any, x0: Any, initial_offset: float
+) -> tuple[np.ndarray, np.ndarray]:
+    p = loop.p0 if p is None else np.asarray(p, dtype=float).ravel()
+    if p.size != loop.p0.size or not np.all(np.isfinite(p)):
+        raise ModelError(f"p must be {loop.p0.size} finite numbers ({', '.join(loop.parameter_names)})")
+    x0 = loop.x0(initial_offset) if x0 is None else np.asarray(x0, dtype=float).ravel()
+    if x0.size != loop.n_states or not np.all(np.isfinite(x0)):
+        raise ModelError(f"x0 must be {loop.n_states} finite numbers ({', '.join(loop.state_names)})")
+    return p, x0
+
+
+def _meta(loop: ClosedLoop, method: str, dt: float, duration: float, seed: Any) -> dict[str, Any]:
+    meta: dict[str, Any] = {
+        "method": method,
+        "dt": dt,
+        "duration": duration,
+        "seed": int(seed) if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) else None,
+        "controller": loop.controller.name,
+        "reference": loop.reference.name,
+        "disturbance": loop.disturbance.name,
+        "noise": loop.options.noise,
+        "torque_limit": loop.options.torque_limit,
+        "use_eso": loop.options.use_eso,
+        "delay_signal": loop.options.delay_signal,
+    }
+    return meta
+
+
+def _monitor_options(monitor: bool | MonitorOptions) -> MonitorOptions | None:
+    if isinstance(monitor, MonitorOptions):
+        return monitor
+    if monitor is True:
+        return MonitorOptions()
+    if monitor is False:
         return None
-    rng = make_rng(seed)
-    return rng.uniform(-level, level, size=(n_steps, 2))
+    raise ModelError(f"monitor must be True, False or MonitorOptions, got {monitor!r}")
 
 
-def _run_fixed(
+def _final_check(times: np.ndarray, states: np.ndarray) -> None:
+    """Without the monitor: at least refuse non-finite states."""
+    if not np.all(np.isfinite(states)):
+        bad = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
+        raise DivergenceError(
+            f"diverged at t = {times[bad]:.6g} s: non-finite state; try --dt / --method cvodes",
+            t=float(times[bad]),
+            reason="non-finite state",
+        )
+
+
+def _simulate_fixed(
     loop: ClosedLoop,
     sim: FixedStepSimulator,
     x0: np.ndarray,
     p: np.ndarray,
     n_steps: int,
-    noise: np.ndarray | None,
-) -> np.ndarray:
-    """States at the N+1 grid points (with a shift register: ``[x_core, applied]`` rows)."""
-    m, dt, t0 = sim.steps_per_chunk, sim.dt, loop.t0
-    n_chunks = -(-n_steps // m)
-    total = n_chunks * m
-    width = sim.chunk.size1_out(1)
-    out = np.zeros((total + 1, width))
-    x_last = np.array(x0, dtype=float)
-    times = t0 + dt * np.arange(total, dtype=float)
-    nz = np.zeros((total, 2))
-    if noise is not None:
-        nz[: noise.shape[0]] = noise
-    p = np.ascontiguousarray(p, dtype=float)
-    if sim.n_shift:
-        n = loop.n_core
-        out[0, :n] = x0[:n]
+    seed: Any,
+    options: MonitorOptions | None,
+    meta: dict[str, Any],
+) -> SimulationResult:
+    x_start = initial_state(loop, sim, x0, p)
+    mon: DivergenceMonitor | None = None
+    on_chunk = None
+    if options is not None:
+        mon = divergence_monitor(loop, n_steps * sim.dt, sim.dt, "rk4", x0, p, bool(sim.n_shift), options)
+        head = x_start[loop.n_core : loop.n_core + sim.delay_width] if sim.n_shift else None
+        mon.start(loop.t0, x_start[: sim.n_record], head)
+
+        def on_chunk(times: np.ndarray, rec: dict[str, np.ndarray]) -> None:
+            mon.check_chunk(times, rec["states"], rec.get("applied"))
+
+    noise = (loop.options.noise, make_rng(seed)) if loop.options.noise > 0 else None
+    rec = integrate(sim, x_start, p, n_steps + 1, loop.t0, noise, on_chunk)
+    times = loop.t0 + sim.dt * np.arange(n_steps + 1)
+    if mon is None:
+        _final_check(times, rec["states"])
     else:
-        out[0] = x0
-    for c in range(n_chunks):
-        k0 = c * m
-        start = x_last.copy()
-        call_into(
-            sim.chunk, [start, times[k0 : k0 + m], p, nz[k0 : k0 + m]], [x_last, out[k0 + 1 : k0 + 1 + m]]
-        )
-    if not sim.n_shift:
-        return out[: n_steps + 1]
-    # y_k (row k+1) holds x_{k+1} and the value applied during step k: realign to t_k
-    n, w = loop.n_core, loop.delay_width
-    res = np.empty((n_steps + 1, n + w))
-    res[:, :n] = out[: n_steps + 1, :n]
-    res[:n_steps, n:] = out[1 : n_steps + 1, n:]
-    res[n_steps, n:] = out[n_steps + 1, n:] if n_steps < total else x_last[n : n + w]
-    return res
-
-
-def _run_cvodes(
-    loop: ClosedLoop,
-    x0: np.ndarray,
-    p: np.ndarray,
-    times: np.ndarray,
-    rtol: float,
-    atol: float,
-    duration: float,
-) -> np.ndarray:
-    x = ca.SX.sym("x", loop.n_states)
-    t = ca.SX.sym("t")
-    pp = ca.SX.sym("p", loop.p0.size)
-    dae = {"x": x, "t": t, "p": pp, "ode": loop.f(x, t, pp)}
-    t0, t_end = times[0], times[-1]
-    edges = [e for e in loop.disturbance.profile.edges_until(t0 + duration) if t0 < e < t_end]
-    bounds = [t0, *sorted(set(edges)), t_end]
-    out = np.empty((times.size, loop.n_states))
-    out[0] = x0
-    xk = np.asarray(x0, dtype=float)
-    opts = {"reltol": rtol, "abstol": atol, "max_num_steps": 1_000_000}
-    for a, b in zip(bounds[:-1], bounds[1:]):
-        idx = np.flatnonzero((times > a) & (times <= b + 1e-12 * max(1.0, abs(b))))
-        grid = list(times[idx])
-        if not grid or grid[-1] < b:
-            grid.append(b)
-        try:
-            integ = ca.integrator("closed_loop_cvodes", "cvodes", dae, float(a), grid, opts)
-            res = np.asarray(integ(x0=xk, p=p)["xf"], dtype=float)
-        except RuntimeError as exc:
-            raise SimulationError(
-                f"CVODES failed on [{a:g}, {b:g}] s: {str(exc).splitlines()[-1] if str(exc) else exc}"
-            ) from None
-        out[idx] = res[:, : idx.size].T
-        xk = res[:, -1]
-    return out
+        meta["monitor"] = mon.summary()
+    meta.update(compiled=sim.compiled, compile_seconds=sim.compile_seconds)
+    if sim.n_shift:
+        meta.update(delay=sim.n_shift * sim.dt, delay_method="shift")
+    elif loop.options.delay > 0:
+        meta.update(delay=loop.options.delay, delay_method=f"pade{loop.options.pade_order}")
+    else:
+        meta["delay"] = 0.0
+    return record_result(loop, times, rec, meta)
 
 
 def simulate(
@@ -286,17 +225,22 @@ def simulate(
     atol: float = 1e-10,
     simulator: FixedStepSimulator | None = None,
     compile: bool = True,
+    monitor: bool | MonitorOptions = True,
+    max_steps: int = CVODES_MAX_STEPS,
+    wall_time: float | None = None,
 ) -> SimulationResult:
     """Simulate *loop* for *duration* seconds from ``loop.t0``.
 
     Parameters
     ----------
     loop : ClosedLoop
+        The closed loop.
     duration : float
         Simulated time [s] (> 0).
     dt : float
-        Fixed step (``rk4``) or output sampling interval (``cvodes``) [s].
+        Fixed step (``rk4``) or output sampling interval (``cvodes``) [s]; < *duration*.
     method : {"rk4", "cvodes"}
+        Integration method.
     seed : int or numpy.random.Generator, optional
         Seed of the measurement noise (only used when ``loop.options.noise > 0``).
     x0 : array_like, optional
@@ -310,9 +254,16 @@ def simulate(
     rtol, atol : float
         CVODES tolerances.
     simulator : FixedStepSimulator, optional
-        Reuse a compiled simulator (must come from the same *loop* and *dt*).
+        A simulator of this *loop* and *dt* (default: the cached one).
     compile : bool
         Compile the fixed-step path to native code.
+    monitor : bool or MonitorOptions
+        Watch the run for divergence (:mod:`.monitor`; default on).  ``False`` keeps only
+        the non-finite check.
+    max_steps : int
+        CVODES: most internal steps between two output samples.
+    wall_time : float, optional
+        CVODES: wall-time limit [s] (default :func:`cvodes_wall_time`).
 
     Returns
     -------
@@ -320,70 +271,120 @@ def simulate(
 
     Raises
     ------
-    ModelError, ConfigError
-        Bad arguments (non-positive duration/dt, NaN, unknown method, wrong sizes, noise
-        with cvodes).
+    ModelError, ConfigError, LimitError
+        Bad arguments (before any work).
+    DivergenceError
+        The run diverged or its fixed step is unstable (one line with the time and reason).
     SimulationError
-        The integration failed or produced non-finite states.
+        CVODES failed or exceeded its step / wall-time budget.
     """
-    duration, dt = _validate(duration, dt, method)
-    n_steps = int(math.ceil(duration / dt - 1e-9))
-    p = loop.p0 if p is None else np.asarray(p, dtype=float).ravel()
-    if p.size != loop.p0.size or not np.all(np.isfinite(p)):
-        raise ModelError(f"p must be {loop.p0.size} finite numbers ({', '.join(loop.parameter_names)})")
-    noise = _noise_samples(loop, n_steps, seed) if method == "rk4" else None
+    duration, dt, n_steps = check_run(duration, dt, method, loop.options.delay)
+    if delay_method not in DELAY_METHODS:
+        raise ModelError(f"delay_method must be one of {', '.join(DELAY_METHODS)}, got {delay_method!r}")
+    p, x0 = _vectors(loop, p, x0, initial_offset)
     if method == "cvodes" and loop.options.noise > 0:
         raise ModelError("measurement noise needs method='rk4' (the fixed-step path)")
-    times = loop.t0 + dt * np.arange(n_steps + 1)
-    if x0 is None:
-        x0 = loop.x0(initial_offset)
-    x0 = np.asarray(x0, dtype=float).ravel()
-    if x0.size != loop.n_states or not np.all(np.isfinite(x0)):
-        raise ModelError(f"x0 must be {loop.n_states} finite numbers ({', '.join(loop.state_names)})")
-    meta: dict[str, Any] = {
-        "method": method,
-        "dt": dt,
-        "duration": duration,
-        "seed": None,
-        "controller": loop.controller.name,
-        "reference": loop.reference.name,
-        "disturbance": loop.disturbance.name,
-        "noise": loop.options.noise,
-        "torque_limit": loop.options.torque_limit,
-        "use_eso": loop.options.use_eso,
-    }
-    if isinstance(seed, (int, np.integer)):
-        meta["seed"] = int(seed)
-    n_shift, applied = 0, None
+    options = _monitor_options(monitor)
+    meta = _meta(loop, method, dt, duration, seed)
     if method == "rk4":
         sim = simulator or fixed_step_simulator(loop, dt, delay_method, compile=compile)
         if not math.isclose(sim.dt, dt):
             raise ModelError(f"simulator was built for dt={sim.dt:g}, not {dt:g}")
-        n_shift = sim.n_shift
-        if n_shift:  # constant history before t0: the register starts full of the initial value
-            history = np.tile(loop.delayed_output(x0, loop.t0, p), n_shift)
-            rec = _run_fixed(loop, sim, np.concatenate([x0[: loop.n_core], history]), p, n_steps, noise)
-            states, applied = rec[:, : loop.n_core], rec[:, loop.n_core :]
-        else:
-            states = _run_fixed(loop, sim, x0, p, n_steps, noise)
-        meta.update(compiled=sim.compiled, compile_seconds=sim.compile_seconds)
+        return _simulate_fixed(loop, sim, x0, p, n_steps, seed, options, meta)
+    times = loop.t0 + dt * np.arange(n_steps + 1)
+    mon = divergence_monitor(loop, duration, dt, "cvodes", x0, p, False, options) if options else None
+    budget = (int(max_steps), cvodes_wall_time() if wall_time is None else require_positive("wall_time", wall_time))
+    states = _run_cvodes(loop, x0, p, times, (rtol, atol), budget, mon)
+    if mon is None:
+        _final_check(times, states)
     else:
-        states = _run_cvodes(loop, x0, p, times, rtol, atol, duration)
-        meta.update(rtol=rtol, atol=atol)
-    if not np.all(np.isfinite(states)):
-        bad = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
-        raise SimulationError(
-            f"the simulation diverged (non-finite state at t = {times[bad]:.6g} s); "
-            "try a smaller dt or method='cvodes'"
-        )
-    if n_shift:
-        meta.update(delay=n_shift * dt, delay_method="shift")
-    elif loop.options.delay > 0:
+        meta["monitor"] = mon.summary()
+    meta.update(rtol=rtol, atol=atol, max_steps=int(max_steps))
+    if loop.options.delay > 0:
         meta.update(delay=loop.options.delay, delay_method=f"pade{loop.options.pade_order}")
     else:
         meta["delay"] = 0.0
-    meta["delay_signal"] = loop.options.delay_signal
-    out_fun = (
-        sim.outputs if method == "rk4" else output_function(loop, min(times.size, 10_000), compile=compile)
-    )
-    return assemble_result(loop, times, states, p, meta, noise=noise, applied=applied, outputs=out_fun)
+    out = cached_output_function(loop, min(times.size, 2000), compile=compile)
+    return assemble_result(loop, times, states, p, meta, outputs=out)
+
+
+# --------------------------------------------------------------------------- CVODES
+def _cvodes_integrator(loop: ClosedLoop, offsets: tuple[float, ...], tol: tuple[float, float], max_steps: int) -> ca.Function:
+    """CVODES on ``ẋ = f(x, t_a + τ, p)`` from τ = 0 to the grid *offsets* (cached per loop)."""
+    cache = _INTEGRATORS.setdefault(loop, {})
+    key = (offsets, tol, max_steps)
+    found = cache.get(key)
+    if found is not None:
+        return found
+    x, tau = ca.SX.sym("x", loop.n_states), ca.SX.sym("tau")
+    pp, ta = ca.SX.sym("p", loop.p0.size), ca.SX.sym("t_a")
+    dae = {"x": x, "t": tau, "p": ca.vertcat(pp, ta), "ode": loop.f(x, ta + tau, pp)}
+    opts = {"reltol": tol[0], "abstol": tol[1], "max_num_steps": int(max_steps)}
+    integ = ca.integrator("closed_loop_cvodes", "cvodes", dae, 0.0, list(offsets), opts)
+    if len(cache) > 16:
+        cache.clear()
+    cache[key] = integ
+    return integ
+
+
+def _pieces(times: np.ndarray, bounds: list[float]) -> list[tuple[float, np.ndarray, float]]:
+    """(start, sample indices, end) pieces: between jump times, at most _CVODES_PIECE samples."""
+    out = []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        idx = np.flatnonzero((times > a) & (times <= b + 1e-12 * max(1.0, abs(b))))
+        start = a
+        for k in range(0, max(idx.size, 1), _CVODES_PIECE):
+            part = idx[k : k + _CVODES_PIECE]
+            last = k + _CVODES_PIECE >= idx.size
+            end = b if last else float(times[part[-1]])
+            out.append((start, part, end))
+            if part.size:
+                start = float(times[part[-1]])
+    return out
+
+
+def _run_cvodes(
+    loop: ClosedLoop,
+    x0: np.ndarray,
+    p: np.ndarray,
+    times: np.ndarray,
+    tol: tuple[float, float],
+    budget: tuple[int, float],
+    mon: DivergenceMonitor | None,
+) -> np.ndarray:
+    max_steps, wall = budget
+    t0, t_end = float(times[0]), float(times[-1])
+    dt = float(times[1] - times[0])
+    edges = [e for e in loop.disturbance.profile.edges_until(t_end) if t0 < e < t_end]
+    out = np.empty((times.size, loop.n_states))
+    out[0] = x0
+    if mon is not None:
+        mon.start(t0, x0)
+    xk, begin = np.asarray(x0, dtype=float), time.perf_counter()
+    for a, idx, b in _pieces(times, [t0, *sorted(set(edges)), t_end]):
+        grid = list(times[idx] - a)
+        if idx.size == 0 or times[idx[-1]] < b:
+            grid.append(b - a)
+        offsets = tuple(round(g / dt, 9) * dt for g in grid)
+        try:
+            res = np.asarray(_cvodes_integrator(loop, offsets, tol, max_steps)(x0=xk, p=np.append(p, a))["xf"])
+        except RuntimeError as exc:
+            text = str(exc)
+            if "TOO_MUCH_WORK" in text or "too much work" in text.lower():
+                raise SimulationError(
+                    f"CVODES needed more than {max_steps} steps between two output samples after "
+                    f"t = {a:.6g} s (stiff or diverging); raise max_steps, loosen rtol/atol or use "
+                    "--method rk4 with a small --dt"
+                ) from None
+            raise SimulationError(f"CVODES failed on [{a:g}, {b:g}] s: {text.splitlines()[-1] if text else exc}") from None
+        out[idx] = res[:, : idx.size].T
+        xk = res[:, -1]
+        if mon is not None and idx.size:
+            mon.check_chunk(times[idx], out[idx])
+        elapsed = time.perf_counter() - begin
+        if elapsed > wall and b < t_end:
+            raise SimulationError(
+                f"CVODES stopped at t = {b:.6g} s of {t_end:g} s after {elapsed:.3g} s of wall time "
+                f"(limit {wall:g} s; set DMEDA_CVODES_WALL_TIME or wall_time= to raise it)"
+            )
+    return out

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.config import RECOMMENDED_ESO_BANDWIDTH, Config, DynamicGains, ESOGains
-from dmeda_ctrl.errors import ConfigError, ModelError, SimulationError
+from dmeda_ctrl.errors import ConfigError, LimitError, ModelError, SimulationError
 from dmeda_ctrl.models import compiled as compiled_mod
 from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
 from dmeda_ctrl.models.disturbance import DisturbanceSpec, step
@@ -155,7 +155,10 @@ def test_torque_limit_and_eso_switch():
         ({"duration": -1.0}, ConfigError, "duration must be > 0"),
         ({"duration": float("nan")}, ConfigError, "duration must be finite"),
         ({"duration": 1.0, "dt": 0.0}, ConfigError, "dt must be > 0"),
-        ({"duration": 1.0, "dt": 2.0}, ModelError, "must not exceed the duration"),
+        ({"duration": 1.0, "dt": 2.0}, ModelError, r"dt \(2 s\) must be smaller than the duration \(1 s\)"),
+        ({"duration": 1.0, "dt": 1.0}, ModelError, "must be smaller than the duration"),
+        ({"duration": 1.0, "dt": -1e-3}, ConfigError, "dt must be > 0"),
+        ({"duration": 1e7, "dt": 1e-3}, LimitError, "DMEDA_MAX_SAMPLES"),
         ({"duration": 1.0, "method": "euler"}, ModelError, "method must be one of rk4, cvodes"),
         ({"duration": 1.0, "x0": np.zeros(3)}, ModelError, "x0 must be 9 finite numbers"),
         ({"duration": 1.0, "p": np.full(18, np.nan)}, ModelError, "p must be 18 finite numbers"),

@@ -1,0 +1,418 @@
+"""The compiled fixed-step RK4 simulator of a closed loop: built once, cached, run in chunks.
+
+Chunk
+    One RK4 step Function of the closed loop (:func:`~.integrators.rk4_expr`, the one RK4
+    of the toolbox), ``mapaccum``-ed over ``steps_per_chunk`` steps and compiled to native
+    code.  Each step also *records* sample k: the state ``x_k`` (with a shift-register
+    delay: the core states, and the delayed value applied during step k) and every
+    closed-loop output at ``(x_k, t_k)``, one record output per group of
+    :data:`~.closed_loop.CLOSED_LOOP_OUTPUTS`.  The outputs share their subexpressions with
+    the step's first RK4 stage (same point), so the whole result of a run comes out of the
+    compiled code and nothing is re-evaluated afterwards.  Row k of each record is sample k;
+    each group is its own contiguous array.
+Caches
+    :func:`fixed_step_simulator` returns the same :class:`FixedStepSimulator` for the same
+    closed loop (by identity, or by content: a digest of its serialised Functions), step,
+    chunking and delay method, so repeated simulations never rebuild it.  Across processes
+    the compiled library is found on disk under the same recipe
+    (:func:`~.compiled.compile_cached`) and loaded without building the ``mapaccum``.
+Delay
+    ``delay_method="shift"`` applies an actuation delay exactly: the signal entering the
+    delay, sampled at the start of each step, goes through a shift register of
+    ``D = round(delay/dt)`` steps (part of the integrator state, never recorded).
+    ``"pade"`` integrates the Padé model ``ClosedLoop.f_noisy`` instead.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import threading
+import weakref
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from dmeda_ctrl.errors import ModelError
+
+from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
+from .compiled import compile_cached
+from .evaluate import call_into
+from .integrators import rk4_expr, rk4_step
+
+__all__ = [
+    "FixedStepSimulator",
+    "fixed_step_simulator",
+    "loop_digest",
+    "initial_state",
+    "integrate",
+    "DELAY_METHODS",
+    "DEFAULT_STEPS_PER_CHUNK",
+]
+
+#: How an actuation delay is represented on the fixed-step path.
+DELAY_METHODS = ("shift", "pade")
+#: Steps per compiled chunk (fewer when the integrator state is large, see _CHUNK_DOUBLES);
+#: 45² so that the ``mapaccum`` nests only two levels deep (base 45), which keeps the copies
+#: of the recorded outputs between levels few.
+DEFAULT_STEPS_PER_CHUNK = 2025
+#: Doubles of integrator state per chunk (bounds the chunk's work memory with long delays).
+_CHUNK_DOUBLES = 2_000_000
+#: Simulators kept in memory (least recently used beyond are dropped).
+_CACHE_SIZE = 32
+
+_SIMULATORS: OrderedDict[tuple[Any, ...], FixedStepSimulator] = OrderedDict()
+_DIGESTS: weakref.WeakKeyDictionary[ClosedLoop, str] = weakref.WeakKeyDictionary()
+_LOCK = threading.Lock()
+
+
+def _source_digest() -> str:
+    """Digest of the code that builds a chunk (this module and the RK4), part of every recipe."""
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for name in ("fixed_step.py", "integrators.py"):
+        try:
+            h.update((here / name).read_bytes())
+        except OSError:  # pragma: no cover - e.g. a zip import: fall back on the module name
+            h.update(name.encode())
+    return h.hexdigest()
+
+
+_BUILDER = _source_digest()
+
+
+def loop_digest(loop: ClosedLoop) -> str:
+    """Content digest of a closed loop (its serialised Functions), cached per loop object.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop.
+
+    Returns
+    -------
+    str
+        Hex SHA-256; equal for two loops built from the same model, gains structure and options.
+    """
+    with _LOCK:
+        found = _DIGESTS.get(loop)
+    if found is not None:
+        return found
+    h = hashlib.sha256()
+    for fun in (loop.f_noisy, loop.core, loop.outputs, loop.core_outputs):
+        h.update(fun.serialize().encode())
+    h.update(repr((loop.n_core, loop.n_states, loop.p0.size, loop.delay_width)).encode())
+    digest = h.hexdigest()
+    with _LOCK:
+        _DIGESTS[loop] = digest
+    return digest
+
+
+@dataclass(frozen=True, eq=False)
+class FixedStepSimulator:
+    """A compiled chunk of fixed RK4 steps of one closed loop.
+
+    Attributes
+    ----------
+    chunk : casadi.Function
+        ``sim_chunk(x0, t[1×M], p, noise[2×M]) -> (x_last, <group>[size×M]...)``: the
+        integrator state after the chunk and, per record group (:attr:`groups`), the values
+        of each step's starting sample (module docstring).
+    dt : float
+        Step [s].
+    steps_per_chunk : int
+        M.
+    n_shift : int
+        Delay in steps (0: no shift register).
+    n_record : int
+        States recorded per sample (the closed loop's states; the core states with a shift register).
+    delay_width : int
+        Columns of the applied delayed value in the record (0 without a shift register).
+    compiled : bool
+        Native code (False: CasADi VM).
+    compile_seconds : float
+        Time to build or load the chunk.
+    key : str
+        The content key of the simulator (closed loop digest, step, chunking, delay).
+    """
+
+    chunk: ca.Function
+    dt: float
+    steps_per_chunk: int
+    n_shift: int
+    n_record: int
+    delay_width: int
+    compiled: bool
+    compile_seconds: float
+    key: str
+    _make_step: Callable[[], ca.Function] = field(repr=False)
+    _mapped: dict[tuple[int, int], ca.Function] = field(default_factory=dict, repr=False)
+
+    @property
+    def n_state(self) -> int:
+        """Size of the integrator state (states, plus the shift register)."""
+        return int(self.chunk.numel_in(0))
+
+    @property
+    def groups(self) -> tuple[tuple[str, int], ...]:
+        """Record groups in chunk-output order: ``states``, ``applied`` (shift register only),
+        then every group of :data:`~.closed_loop.CLOSED_LOOP_OUTPUTS`, with their sizes."""
+        head = [("states", self.n_record)] + ([("applied", self.delay_width)] if self.delay_width else [])
+        return tuple(head + [(g, hi - lo) for g, (lo, hi) in CLOSED_LOOP_OUTPUTS.groups.items()])
+
+    @cached_property
+    def step(self) -> ca.Function:
+        """The single RK4 step ``(x, t, p, noise) -> x_next`` (shift register: ``(x_next, y)``)."""
+        return self._make_step()
+
+    def mapped(self, runs: int, threads: int = 1) -> ca.Function:
+        """The chunk mapped over *runs* parameter sets (CasADi ``map``; times shared).
+
+        Parameters
+        ----------
+        runs : int
+            Runs per call: ``x0`` is ``n_state × runs``, ``p`` is ``n_p × runs``, ``noise``
+            ``2 × (M·runs)``; outputs likewise side by side.
+        threads : int
+            Threads of the ``"thread"`` map (1: serial).
+
+        Returns
+        -------
+        casadi.Function
+        """
+        key = (int(runs), int(threads))
+        with _LOCK:
+            fun = self._mapped.get(key)
+            if fun is None:
+                mode = "thread" if threads > 1 else "serial"
+                opts = {"max_num_threads": int(threads)} if threads > 1 else {}
+                fun = self.chunk.map(f"sim_chunk_x{runs}", mode, int(runs), [1], [], opts)
+                self._mapped[key] = fun
+        return fun
+
+
+def _record_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
+    """``(x, t, p, noise) -> (x_next, y)``: one RK4 step and the record of its starting sample."""
+    t, p, noise = ca.SX.sym("t"), ca.SX.sym("p", loop.p0.size), ca.SX.sym("noise", 2)
+    if n_shift == 0:
+        x = ca.SX.sym("x", loop.n_states)
+        x_next = rk4_expr(lambda xx, tt: loop.f_noisy(xx, tt, p, noise), x, t, dt)
+        record = [x, *loop.outputs(x, t, p, noise)]
+    else:
+        n, w = loop.n_core, loop.delay_width
+        x = ca.SX.sym("x", n + w * n_shift)
+        xk, buf = x[:n], x[n:]
+        applied = buf[0:w]
+        _, fresh = loop.core(xk, t, p, noise, applied)
+        xk_next = rk4_expr(lambda xx, tt: loop.core(xx, tt, p, noise, applied)[0], xk, t, dt)
+        x_next = ca.vertcat(xk_next, buf[w:], fresh)
+        record = [xk, applied, *loop.core_outputs(xk, t, p, noise, applied)]
+    names = ["states"] + (["applied"] if n_shift else []) + list(CLOSED_LOOP_OUTPUTS.groups)
+    return ca.Function(
+        "rk4_record_step", [x, t, p, noise], [x_next, *record], ["x", "t", "p", "noise"], ["x_next", *names], {"cse": True}
+    )
+
+
+def _build_chunk(loop: ClosedLoop, dt: float, n_shift: int, m: int) -> ca.Function:
+    step = _record_step(loop, dt, n_shift)
+    base = max(2, math.ceil(math.sqrt(m)))
+    acc = step.mapaccum("sim_chunk_acc", m, [0], [0], {"base": base})
+    n_x = step.numel_in(0)
+    xs, ts = ca.MX.sym("x0", n_x), ca.MX.sym("t", 1, m)
+    ps, ns = ca.MX.sym("p", step.sparsity_in(2)), ca.MX.sym("noise", 2, m)
+    out = acc(xs, ts, ca.repmat(ps, 1, m), ns)
+    names = [step.name_out(i) for i in range(1, step.n_out())]
+    return ca.Function(
+        "sim_chunk", [xs, ts, ps, ns], [out[0][:, m - 1], *out[1:]], ["x0", "t", "p", "noise"], ["x_last", *names]
+    )
+
+
+def _single_step(loop: ClosedLoop, dt: float, n_shift: int) -> Callable[[], ca.Function]:
+    f_noisy, core = loop.f_noisy, loop.core  # no reference to the loop: the caches stay weak
+    n, w, n_p = loop.n_core, loop.delay_width, loop.p0.size
+
+    def make() -> ca.Function:
+        if n_shift == 0:
+            return rk4_step(f_noisy, dt)
+        xb = ca.SX.sym("x", n + w * n_shift)
+        t, p, noise = ca.SX.sym("t"), ca.SX.sym("p", n_p), ca.SX.sym("noise", 2)
+        xk, buf = xb[:n], xb[n:]
+        applied = buf[0:w]
+        _, fresh = core(xk, t, p, noise, applied)
+        x_next = rk4_expr(lambda xx, tt: core(xx, tt, p, noise, applied)[0], xk, t, dt)
+        return ca.Function(
+            "rk4_shift_step",
+            [xb, t, p, noise],
+            [ca.vertcat(x_next, buf[w:], fresh), ca.vertcat(x_next, applied)],
+            ["x", "t", "p", "noise"],
+            ["x_next", "y"],
+            {"cse": True},
+        )
+
+    return make
+
+
+def fixed_step_simulator(
+    loop: ClosedLoop,
+    dt: float = 1e-3,
+    delay_method: str = "shift",
+    compile: bool = True,
+    steps_per_chunk: int | None = None,
+    cache_directory: str | Path | None = None,
+) -> FixedStepSimulator:
+    """The chunked RK4 simulator of *loop* (built and compiled once, then cached).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop.
+    dt : float
+        Step [s].
+    delay_method : {"shift", "pade"}
+        How an actuation delay is represented (module docstring).
+    compile : bool
+        Compile to native code (default) or run in the CasADi VM.
+    steps_per_chunk : int, optional
+        Steps per compiled chunk (default :data:`DEFAULT_STEPS_PER_CHUNK`, fewer when the
+        shift register is long).
+    cache_directory : path-like, optional
+        Folder of the compiled libraries (default :func:`~.compiled.cache_dir`).
+
+    Returns
+    -------
+    FixedStepSimulator
+    """
+    if delay_method not in DELAY_METHODS:
+        raise ModelError(f"delay_method must be one of {', '.join(DELAY_METHODS)}, got {delay_method!r}")
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise ModelError(f"dt must be a finite number > 0, got {dt!r}")
+    dt = float(dt)
+    n_shift = 0
+    if loop.options.delay > 0 and delay_method == "shift":
+        n_shift = max(1, int(round(loop.options.delay / dt)))
+    n_x = loop.n_core + loop.delay_width * n_shift if n_shift else loop.n_states
+    m = int(steps_per_chunk or min(DEFAULT_STEPS_PER_CHUNK, max(100, _CHUNK_DOUBLES // n_x)))
+    if m < 1:
+        raise ModelError(f"steps_per_chunk must be >= 1, got {steps_per_chunk!r}")
+    digest = loop_digest(loop)
+    folder = None if cache_directory is None else str(Path(cache_directory).resolve())
+    key = (digest, repr(dt), delay_method, n_shift, m, bool(compile), folder)
+    with _LOCK:
+        found = _SIMULATORS.get(key)
+        if found is not None:
+            _SIMULATORS.move_to_end(key)
+            return found
+    recipe = f"{_BUILDER}|{digest}|dt={dt!r}|shift={n_shift}|m={m}"
+    if compile:
+        res = compile_cached("sim_chunk", recipe, lambda: _build_chunk(loop, dt, n_shift, m), directory=folder)
+        chunk, compiled, seconds = res.function, res.compiled, res.seconds
+    else:
+        chunk, compiled, seconds = _build_chunk(loop, dt, n_shift, m), False, 0.0
+    sim = FixedStepSimulator(
+        chunk=chunk,
+        dt=dt,
+        steps_per_chunk=m,
+        n_shift=n_shift,
+        n_record=loop.n_core if n_shift else loop.n_states,
+        delay_width=loop.delay_width if n_shift else 0,
+        compiled=compiled,
+        compile_seconds=seconds,
+        key=hashlib.sha256(recipe.encode()).hexdigest()[:16],
+        _make_step=_single_step(loop, dt, n_shift),
+    )
+    with _LOCK:
+        _SIMULATORS[key] = sim
+        while len(_SIMULATORS) > _CACHE_SIZE:
+            _SIMULATORS.popitem(last=False)
+    return sim
+
+
+def initial_state(loop: ClosedLoop, sim: FixedStepSimulator, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The integrator state at ``t0``: *x0*, or its core plus a shift register full of the
+    initial delayed value (constant history before ``t0``).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop *sim* was built for.
+    sim : FixedStepSimulator
+        The simulator.
+    x0 : ndarray
+        Closed-loop initial state (``loop.n_states``).
+    p : ndarray
+        Parameter vector.
+
+    Returns
+    -------
+    ndarray
+        ``sim.n_state`` numbers.
+    """
+    if not sim.n_shift:
+        return np.array(x0, dtype=float)
+    history = np.tile(loop.delayed_output(x0, loop.t0, p), sim.n_shift)
+    return np.concatenate([np.asarray(x0, dtype=float)[: loop.n_core], history])
+
+
+def integrate(
+    sim: FixedStepSimulator,
+    x_start: np.ndarray,
+    p: np.ndarray,
+    n_samples: int,
+    t0: float,
+    noise: tuple[float, np.random.Generator] | None = None,
+    on_chunk: Callable[[np.ndarray, dict[str, np.ndarray]], None] | None = None,
+) -> dict[str, np.ndarray]:
+    """Run *sim* for ``n_samples − 1`` steps from *x_start*; returns the record by group.
+
+    Parameters
+    ----------
+    sim : FixedStepSimulator
+        The simulator.
+    x_start : ndarray
+        Integrator state at *t0* (:func:`initial_state`).
+    p : ndarray
+        Parameter vector.
+    n_samples : int
+        Samples of the run (steps + 1); the limit check is the caller's.
+    t0 : float
+        Time of sample 0.
+    noise : (level, Generator), optional
+        Measurement noise: each step's factors ``U(−level, level)`` are drawn from the
+        generator in step order (the same sequence whatever the chunking); sample N has none.
+    on_chunk : callable, optional
+        ``on_chunk(times, record)`` after each chunk with the new samples (the divergence
+        monitor); it may raise to stop the run.
+
+    Returns
+    -------
+    dict
+        Group (:attr:`FixedStepSimulator.groups`) -> array (n_samples, size); row k = sample k.
+    """
+    m, dt = sim.steps_per_chunk, sim.dt
+    n_chunks = -(-n_samples // m)
+    total = n_chunks * m
+    rec = {name: np.empty((total, size)) for name, size in sim.groups}
+    buffers = list(rec.values())
+    times = t0 + dt * np.arange(total, dtype=float)
+    nz = np.zeros((m, 2))
+    x, x_next = np.array(x_start, dtype=float), np.empty(sim.n_state)
+    p = np.ascontiguousarray(p, dtype=float)
+    n_steps = n_samples - 1
+    for c in range(n_chunks):
+        k0 = c * m
+        if noise is not None:
+            valid = max(0, min(m, n_steps - k0))
+            nz[:valid] = noise[1].uniform(-noise[0], noise[0], size=(valid, 2))
+            nz[valid:] = 0.0
+        call_into(sim.chunk, [x, times[k0 : k0 + m], p, nz], [x_next, *(b[k0 : k0 + m] for b in buffers)])
+        x, x_next = x_next, x
+        if on_chunk is not None:
+            k1 = min(k0 + m, n_samples)
+            on_chunk(times[k0:k1], {name: b[k0:k1] for name, b in rec.items()})
+    return {name: b[:n_samples] for name, b in rec.items()}

@@ -1,0 +1,616 @@
+"""The one divergence / validity monitor of every simulation path.
+
+A run whose numbers cannot be trusted must fail, not be reported.  :class:`DivergenceMonitor`
+watches the samples of a run as they are produced (chunk by chunk, or sample by sample) and
+raises :class:`~dmeda_ctrl.errors.DivergenceError` with one line::
+
+    diverged at t = 1.07 s: speed |v| = 3.1e+04 m/s beyond the bound 15 m/s; try --dt 0.0005 / --method cvodes
+
+Criteria (bounds derived from the problem by :func:`divergence_monitor`):
+
+non-finite
+    any NaN/inf state.
+position
+    the robot farther from the reference's bounding box (over the simulated interval) than
+    ``position_factor × extent + 2 × initial position error + position_margin``
+    (extent = the box's diagonal).
+speeds
+    ``|v| > speed_factor × max(|v_r|, |v(t0)|) + speed_margin`` and likewise ``|ω|`` (margin
+    ``yaw_rate_margin``); any other state (observer, controller, delay states) beyond
+    ``state_bound`` in magnitude.
+exponential growth
+    the spread (max − min) of v and ω within consecutive windows of ``growth_window``
+    seconds, relative to their bounds, grows by ``growth_factor`` or more in each of
+    ``growth_windows`` consecutive windows and exceeds ``growth_floor``.
+fixed-step stability (RK4 only)
+    at the start, at a few evenly spaced samples and wherever the state has moved far from
+    the last check, the Jacobian ``J = ∂ẋ/∂x`` is evaluated and every eigenvalue λ must keep
+    ``dt·λ`` inside the RK4 stability region where the exact flow is stable:
+    ``|R(dt·λ)| ≤ 1`` or ``≤ 1.05·e^{dt·Re λ}``, ``R(z) = 1 + z + z²/2 + z³/6 + z⁴/24``;
+    reported with the spectral radius ``dt·ρ(J)``.
+step doubling (RK4 only)
+    at the same samples, one step of 2·dt against two steps of dt (input held): the local
+    error estimate ``|x_dt,dt − x_2dt| / 15``, relative to each state's scale, must stay
+    below ``step_tolerance`` per step.
+
+The monitor keeps a few numbers of a run (:meth:`DivergenceMonitor.summary`) and the time
+it spent (:attr:`DivergenceMonitor.seconds`; the overhead is measured by ``dmeda bench speed``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import weakref
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from dmeda_ctrl.errors import DivergenceError, ModelError
+from dmeda_ctrl.options import require_int, require_positive
+
+from .closed_loop import ClosedLoop
+from .evaluate import BufferedFunction
+from .integrators import rk4_expr
+from .plant import PLANT_STATES
+
+__all__ = [
+    "MonitorOptions",
+    "DivergenceBounds",
+    "DivergenceMonitor",
+    "divergence_monitor",
+    "rk4_amplification",
+    "stable_step",
+]
+
+_PROBES: weakref.WeakKeyDictionary[ClosedLoop, dict[tuple[float, bool], ca.Function]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+@dataclass(frozen=True)
+class MonitorOptions:
+    """Thresholds of the divergence monitor (module docstring; all > 0).
+
+    Parameters
+    ----------
+    position_factor, position_margin : float
+        Position bound = factor × reference extent + 2 × initial error + margin [m].
+    speed_factor, speed_margin, yaw_rate_margin : float
+        Speed bounds = factor × reference maximum + margin [m/s, rad/s].
+    state_bound : float
+        Bound on the magnitude of every other state.
+    growth_window, growth_factor, growth_floor : float
+        Exponential-growth test: window [s], growth per window, minimum relative spread.
+    growth_windows : int
+        Consecutive growing windows that count as exponential growth.
+    step_tolerance : float
+        Largest relative local error per step of the step-doubling estimate.
+    far : float
+        Relative change of the state since the last check that triggers a new check.
+    probes, max_probes : int
+        Evenly spaced checks over the run; most checks of one run.
+    """
+
+    position_factor: float = 5.0
+    position_margin: float = 1.0
+    speed_factor: float = 10.0
+    speed_margin: float = 10.0
+    yaw_rate_margin: float = 20.0
+    state_bound: float = 1e8
+    growth_window: float = 0.25
+    growth_factor: float = 2.0
+    growth_floor: float = 0.02
+    growth_windows: int = 4
+    step_tolerance: float = 1e-3
+    far: float = 0.5
+    probes: int = 3
+    max_probes: int = 12
+
+    def __post_init__(self) -> None:
+        for name in (
+            "position_factor",
+            "position_margin",
+            "speed_factor",
+            "speed_margin",
+            "yaw_rate_margin",
+            "state_bound",
+            "growth_window",
+            "growth_factor",
+            "growth_floor",
+            "step_tolerance",
+            "far",
+        ):
+            object.__setattr__(self, name, require_positive(name, getattr(self, name)))
+        for name, low in (("growth_windows", 1), ("probes", 0), ("max_probes", 1)):
+            object.__setattr__(self, name, require_int(name, getattr(self, name), low))
+
+
+@dataclass(frozen=True)
+class DivergenceBounds:
+    """The bounds of one run (see :func:`divergence_monitor`).
+
+    Parameters
+    ----------
+    box : tuple of 4 float
+        Reference's bounding box ``(x_min, x_max, y_min, y_max)`` over the run [m].
+    position : float
+        Largest distance of the robot from the box [m].
+    speed : float
+        Bound on |v| [m/s].
+    yaw_rate : float
+        Bound on |ω| [rad/s].
+    state : float
+        Bound on the magnitude of every other monitored state.
+    scale : tuple of float
+        Scale of each state (step-doubling error and "far" test).
+    """
+
+    box: tuple[float, float, float, float]
+    position: float
+    speed: float
+    yaw_rate: float
+    state: float
+    scale: tuple[float, ...]
+
+
+def rk4_amplification(z: np.ndarray | complex) -> np.ndarray:
+    """RK4 amplification factor ``R(z) = 1 + z + z²/2 + z³/6 + z⁴/24`` (complex).
+
+    Parameters
+    ----------
+    z : complex or ndarray
+        ``dt·λ``.
+
+    Returns
+    -------
+    ndarray
+        ``R(z)``.
+    """
+    z = np.asarray(z, dtype=complex)
+    return 1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)))
+
+
+def _unstable(dt: float, eig: np.ndarray) -> np.ndarray:
+    """Eigenvalues the RK4 step amplifies although the exact flow does not (mask)."""
+    z = dt * eig
+    amp = np.abs(rk4_amplification(z))
+    return (amp > 1.0 + 1e-9) & (amp > 1.05 * np.exp(np.minimum(z.real, 700.0)))
+
+
+def stable_step(dt: float, eig: np.ndarray) -> float:
+    """Largest step ``≤ dt`` that keeps every stable eigenvalue inside the RK4 region.
+
+    Parameters
+    ----------
+    dt : float
+        Current step [s].
+    eig : ndarray
+        Eigenvalues of the Jacobian [1/s].
+
+    Returns
+    -------
+    float
+        The step (``dt`` itself when it is already stable).
+    """
+    eig = np.asarray(eig, dtype=complex).ravel()
+    if not _unstable(dt, eig).any():
+        return dt
+    lo, hi = 0.0, dt
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if not _unstable(mid, eig).any() else (lo, mid)
+    return lo
+
+
+def _round_down(x: float) -> float:
+    """*x* rounded down to one significant digit (for a suggested step)."""
+    if not (x > 0 and math.isfinite(x)):
+        return 1e-4
+    e = math.floor(math.log10(x))
+    return math.floor(x / 10**e) * 10**e
+
+
+def _probe_function(loop: ClosedLoop, dt: float, shift: bool) -> ca.Function:
+    """``probe(x, t, p, noise[, applied]) -> (J, d)``: Jacobian and step-doubling difference."""
+    cache = _PROBES.setdefault(loop, {})
+    key = (float(dt), bool(shift))
+    if key in cache:
+        return cache[key]
+    t, p, noise = ca.SX.sym("t"), ca.SX.sym("p", loop.p0.size), ca.SX.sym("noise", 2)
+    if shift:
+        x, held = ca.SX.sym("x", loop.n_core), ca.SX.sym("applied", loop.delay_width)
+        args = [x, t, p, noise, held]
+
+        def rate(xx: Any, tt: Any) -> Any:
+            return loop.core(xx, tt, p, noise, held)[0]
+    else:
+        x = ca.SX.sym("x", loop.n_states)
+        args = [x, t, p, noise]
+
+        def rate(xx: Any, tt: Any) -> Any:
+            return loop.f_noisy(xx, tt, p, noise)
+
+    jac = ca.jacobian(rate(x, t), x)
+    two = rk4_expr(rate, rk4_expr(rate, x, t, dt), t + dt, dt)
+    one = rk4_expr(rate, x, t, 2.0 * dt)
+    fun = ca.Function("monitor_probe", args, [ca.densify(jac), two - one], {"cse": True})
+    cache[key] = fun
+    return fun
+
+
+class DivergenceMonitor:
+    """Checks the samples of one run; raises :class:`~dmeda_ctrl.errors.DivergenceError`.
+
+    Build it with :func:`divergence_monitor` (bounds from the closed loop and the run), then
+    call :meth:`start` once and :meth:`check_chunk` / :meth:`check_sample` as samples come.
+
+    Parameters
+    ----------
+    bounds : DivergenceBounds
+        The run's bounds.
+    position : tuple of 2 int
+        Columns of x and y in a state row.
+    velocity : tuple of 2 int
+        Columns of v and ω.
+    others : sequence of int
+        Columns of the other bounded states (not the heading).
+    t0 : float
+        Start time [s].
+    duration : float
+        Simulated time [s] (spacing of the evenly spaced checks).
+    dt : float, optional
+        Fixed step [s]; ``None`` (adaptive or unknown step): no stability / step checks.
+    method : str
+        ``"rk4"``, ``"cvodes"``, ... (the hint of the message).
+    probe : casadi.Function, optional
+        ``(x, t, p, noise[, applied]) -> (J, d)`` (Jacobian, step-doubling difference).
+    p : ndarray, optional
+        Parameter vector of the run (for *probe*).
+    options : MonitorOptions, optional
+        Thresholds.
+    """
+
+    def __init__(
+        self,
+        bounds: DivergenceBounds,
+        position: tuple[int, int],
+        velocity: tuple[int, int],
+        others: tuple[int, ...] | list[int],
+        t0: float = 0.0,
+        duration: float = math.inf,
+        dt: float | None = None,
+        method: str = "rk4",
+        probe: ca.Function | None = None,
+        p: np.ndarray | None = None,
+        options: MonitorOptions | None = None,
+    ) -> None:
+        self.bounds = bounds
+        self.options = options or MonitorOptions()
+        self.position, self.velocity = tuple(position), tuple(velocity)
+        self.others = np.asarray(others, dtype=int)
+        self.n = len(bounds.scale)
+        self.t0, self.duration, self.dt, self.method = float(t0), float(duration), dt, method
+        self._probe = BufferedFunction(probe) if probe is not None and dt is not None else None
+        if self._probe is not None and p is not None:
+            self._probe.args[2][:] = p
+        self._scale = np.asarray(bounds.scale, dtype=float)
+        self._spreads: deque[float] = deque(maxlen=self.options.growth_windows + 1)
+        self._window: tuple[int, np.ndarray, np.ndarray] | None = None
+        o = self.options
+        self._planned = [self.t0 + self.duration * (i + 1) / (o.probes + 1) for i in range(o.probes)]
+        self._planned = [t for t in self._planned if math.isfinite(t)]
+        self._last_probe: np.ndarray | None = None
+        self._eig = np.zeros(0, dtype=complex)
+        self.probes = 0
+        self.max_step_error = 0.0
+        self.max_dt_rho = 0.0
+        self.seconds = 0.0
+
+    # ------------------------------------------------------------------ reporting
+    def suggested_dt(self) -> float:
+        """A step to try after a failure (half the largest stable step found, rounded).
+
+        Returns
+        -------
+        float
+        """
+        if self.dt is None:
+            return 1e-3
+        best = stable_step(self.dt, self._eig) if self._eig.size else self.dt
+        return _round_down(0.5 * min(best, self.dt) if best < self.dt else 0.25 * self.dt)
+
+    def fail(self, t: float, reason: str) -> None:
+        """Raise the one-line :class:`~dmeda_ctrl.errors.DivergenceError`.
+
+        Parameters
+        ----------
+        t : float
+            Time of the failure [s].
+        reason : str
+            What was detected.
+        """
+        if self.method == "cvodes":
+            hint = "the adaptive solver diverges too: the closed loop is unstable at these settings"
+        else:
+            hint = f"try --dt {self.suggested_dt():g} / --method cvodes"
+        raise DivergenceError(f"diverged at t = {t:.6g} s: {reason}; {hint}", t=float(t), reason=reason)
+
+    def summary(self) -> dict[str, Any]:
+        """What the monitor checked: probes, largest dt·ρ(J) and step-error estimate, seconds.
+
+        Returns
+        -------
+        dict
+        """
+        return {
+            "probes": self.probes,
+            "max_dt_spectral_radius": self.max_dt_rho if self.probes else None,
+            "max_step_error": self.max_step_error if self.probes else None,
+            "position_bound_m": self.bounds.position,
+            "speed_bound_m_s": self.bounds.speed,
+            "yaw_rate_bound_rad_s": self.bounds.yaw_rate,
+            "seconds": self.seconds,
+        }
+
+    # ------------------------------------------------------------------ checks
+    def start(self, t: float, state: np.ndarray, applied: np.ndarray | None = None) -> None:
+        """Check the initial sample, including the fixed-step stability at the start.
+
+        Parameters
+        ----------
+        t : float
+            Start time [s].
+        state : ndarray
+            Initial state.
+        applied : ndarray, optional
+            The delayed value applied at *t* (shift-register delay).
+        """
+        begin = time.perf_counter()
+        try:
+            x = np.asarray(state, dtype=float)
+            self._bounds(np.array([t], dtype=float), x[None, :])
+            self._check_probe(t, x, None if applied is None else np.asarray(applied, dtype=float))
+        finally:
+            self.seconds += time.perf_counter() - begin
+
+    def check_sample(self, t: float, state: np.ndarray, applied: np.ndarray | None = None) -> None:
+        """Check one sample (for paths that produce one sample at a time).
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        state : ndarray
+            State.
+        applied : ndarray, optional
+            The delayed value applied at *t* (shift-register delay).
+        """
+        x = np.asarray(state, dtype=float)[None, :]
+        self.check_chunk(np.array([t], dtype=float), x, None if applied is None else np.asarray(applied)[None, :])
+
+    def check_chunk(self, times: np.ndarray, states: np.ndarray, applied: np.ndarray | None = None) -> None:
+        """Check consecutive samples (in time order).
+
+        Parameters
+        ----------
+        times : ndarray (k,)
+            Sample times [s].
+        states : ndarray (k, >= n)
+            States (further columns are ignored).
+        applied : ndarray (k, w), optional
+            The delayed value applied at each sample (shift-register delay).
+        """
+        if times.size == 0:
+            return
+        begin = time.perf_counter()
+        try:
+            self._bounds(times, states)
+            if self._probe is not None and self.probes < self.options.max_probes:
+                due = bool(self._planned) and times[-1] >= self._planned[0]
+                if due:
+                    self._planned = [t for t in self._planned if t > times[-1]]
+                if due or self._far(states[-1]):
+                    self._check_probe(float(times[-1]), states[-1], None if applied is None else applied[-1])
+        finally:
+            self.seconds += time.perf_counter() - begin
+
+    def _bounds(self, times: np.ndarray, rows: np.ndarray) -> None:
+        states = rows[:, : self.n]
+        rel = (times - self.t0) / self.options.growth_window
+        wid = np.floor(rel).astype(np.int64)
+        starts = np.concatenate(([0], np.flatnonzero(np.diff(wid)) + 1))
+        hi = np.maximum.reduceat(states, starts, axis=0)
+        lo = np.minimum.reduceat(states, starts, axis=0)
+        chunk_hi, chunk_lo = hi.max(axis=0), lo.min(axis=0)
+        if not (np.isfinite(chunk_hi).all() and np.isfinite(chunk_lo).all()):
+            self._locate(times, states, lambda s: ~np.isfinite(s).all(axis=1), "non-finite state")
+        self._limits(times, states, chunk_lo, chunk_hi)
+        self._growth(times, wid[starts], lo, hi)
+
+    def _limits(self, times: np.ndarray, states: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+        b = self.bounds
+        ix, iy = self.position
+        x0, x1, y0, y1 = b.box
+        if lo[ix] < x0 - b.position or hi[ix] > x1 + b.position or lo[iy] < y0 - b.position or hi[iy] > y1 + b.position:
+
+            def far(s: np.ndarray) -> np.ndarray:
+                dx = np.maximum(np.maximum(x0 - s[:, ix], s[:, ix] - x1), 0.0)
+                dy = np.maximum(np.maximum(y0 - s[:, iy], s[:, iy] - y1), 0.0)
+                return np.hypot(dx, dy) > b.position
+
+            k = self._first(states, far)
+            d = math.hypot(max(x0 - states[k, ix], states[k, ix] - x1, 0.0), max(y0 - states[k, iy], states[k, iy] - y1, 0.0))
+            self.fail(float(times[k]), f"position {d:.3g} m away from the reference (bound {b.position:.3g} m)")
+        for col, bound, label, unit in (
+            (self.velocity[0], b.speed, "speed |v|", "m/s"),
+            (self.velocity[1], b.yaw_rate, "yaw rate |omega|", "rad/s"),
+        ):
+            if max(hi[col], -lo[col]) > bound:
+                k = self._first(states, lambda s, c=col, lim=bound: np.abs(s[:, c]) > lim)
+                self.fail(float(times[k]), f"{label} = {abs(states[k, col]):.3g} {unit} beyond the bound {bound:.3g} {unit}")
+        if self.others.size:
+            mag = np.maximum(hi[self.others], -lo[self.others])
+            if mag.max() > b.state:
+                k = self._first(states, lambda s: (np.abs(s[:, self.others]) > b.state).any(axis=1))
+                j = int(self.others[np.argmax(np.abs(states[k, self.others]))])
+                self.fail(float(times[k]), f"state {j} = {states[k, j]:.3g} beyond the bound {b.state:.3g}")
+
+    def _growth(self, times: np.ndarray, wids: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+        iv, iw = self.velocity
+        for i, w in enumerate(wids):
+            whi, wlo = hi[i, [iv, iw]], lo[i, [iv, iw]]
+            if self._window is not None and self._window[0] == w:
+                whi, wlo = np.maximum(whi, self._window[1]), np.minimum(wlo, self._window[2])
+            elif self._window is not None:
+                self._close_window(times)
+            self._window = (int(w), whi, wlo)
+
+    def _close_window(self, times: np.ndarray) -> None:
+        if self._window is None:
+            return
+        _, whi, wlo = self._window
+        spread = float(max((whi[0] - wlo[0]) / self.bounds.speed, (whi[1] - wlo[1]) / self.bounds.yaw_rate))
+        self._spreads.append(spread)
+        o = self.options
+        s = list(self._spreads)
+        if len(s) == o.growth_windows + 1 and s[-1] >= o.growth_floor:
+            if all(b >= o.growth_factor * a and a > 0 for a, b in zip(s[:-1], s[1:])):
+                total = s[-1] / s[0]
+                span = o.growth_windows * o.growth_window
+                t = self.t0 + (self._window[0] + 1) * o.growth_window
+                self.fail(min(t, float(times[-1])), f"exponential growth of the speed oscillation (x{total:.3g} in {span:g} s)")
+
+    def _first(self, states: np.ndarray, bad: Any) -> int:
+        mask = np.asarray(bad(states))
+        return int(np.argmax(mask)) if mask.any() else states.shape[0] - 1
+
+    def _locate(self, times: np.ndarray, states: np.ndarray, bad: Any, reason: str) -> None:
+        self.fail(float(times[self._first(states, bad)]), reason)
+
+    def _far(self, row: np.ndarray) -> bool:
+        if self._last_probe is None:
+            return True
+        x = row[: self.n]
+        ref = self._last_probe
+        rel = np.abs(x[self.others] - ref[self.others]) / np.maximum(self._scale[self.others], np.abs(ref[self.others]))
+        vel = list(self.velocity)
+        rel_v = np.abs(x[vel] - ref[vel]) / np.maximum(self._scale[vel], np.abs(ref[vel]))
+        return bool(max(rel.max(initial=0.0), rel_v.max()) > self.options.far)
+
+    def _check_probe(self, t: float, row: np.ndarray, applied: np.ndarray | None) -> None:
+        if self._probe is None or self.dt is None:
+            return
+        pr = self._probe
+        pr.args[0][:] = row[: self.n]
+        pr.args[1][0] = t
+        if len(pr.args) > 4 and applied is not None:
+            pr.args[4][:] = applied
+        jac, diff = pr()
+        self.probes += 1
+        self._last_probe = np.array(row[: self.n], dtype=float)
+        n = self.n
+        eig = np.linalg.eigvals(jac.reshape(n, n, order="F")) if np.isfinite(jac).all() else np.array([np.inf])
+        self._eig = eig
+        rho = float(np.max(np.abs(eig))) if eig.size else 0.0
+        self.max_dt_rho = max(self.max_dt_rho, self.dt * rho)
+        bad = _unstable(self.dt, eig) if np.isfinite(eig).all() else np.array([True])
+        if bad.any():
+            lam = eig[bad][np.argmax(np.abs(eig[bad]))] if np.isfinite(eig).all() else complex(np.inf)
+            amp = float(np.abs(rk4_amplification(self.dt * lam))) if np.isfinite(lam) else math.inf
+            self.fail(
+                t,
+                f"fixed-step RK4 is unstable at dt = {self.dt:g} s: dt·ρ(J) = {self.dt * rho:.3g}, "
+                f"eigenvalue {lam:.4g} 1/s gives |R(dt·λ)| = {amp:.3g} > 1",
+            )
+        err = float(np.max(np.abs(diff) / 15.0 / self._scale)) if np.isfinite(diff).all() else math.inf
+        self.max_step_error = max(self.max_step_error, err)
+        if err > self.options.step_tolerance:
+            self.fail(
+                t,
+                f"step-doubling error estimate {err:.3g} per step exceeds {self.options.step_tolerance:g} "
+                f"(dt·ρ(J) = {self.dt * rho:.3g})",
+            )
+
+
+def _reference_box(loop: ClosedLoop, duration: float) -> tuple[tuple[float, float, float, float], float, float]:
+    """Bounding box of the reference positions over the run, max |v_r| and max |ω_r|."""
+    t0 = loop.t0
+    n = 2001 if math.isfinite(duration) else 1
+    times = t0 + np.linspace(0.0, duration if math.isfinite(duration) else 0.0, n)
+    refs = loop.reference.sample(times)
+    if not np.isfinite(refs).all():
+        raise ModelError("the reference is not finite over the simulated interval")
+    box = (float(refs[:, 0].min()), float(refs[:, 0].max()), float(refs[:, 1].min()), float(refs[:, 1].max()))
+    return box, float(np.abs(refs[:, 3]).max()), float(np.abs(refs[:, 4]).max())
+
+
+def divergence_monitor(
+    loop: ClosedLoop,
+    duration: float,
+    dt: float | None = None,
+    method: str = "rk4",
+    x0: np.ndarray | None = None,
+    p: np.ndarray | None = None,
+    shift: bool = False,
+    options: MonitorOptions | None = None,
+) -> DivergenceMonitor:
+    """A :class:`DivergenceMonitor` for one run of *loop*, with bounds derived from the problem.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The simulated closed loop (its states are the columns of the checked states; the
+        core states with ``shift=True``).
+    duration : float
+        Simulated time [s].
+    dt : float, optional
+        Fixed step [s] (enables the stability and step-doubling checks with ``method="rk4"``).
+    method : str
+        ``"rk4"`` (fixed step: all checks), ``"cvodes"`` or another adaptive/external path
+        (bounds, finiteness and growth only).
+    x0 : ndarray, optional
+        Initial state (default ``loop.x0()``).
+    p : ndarray, optional
+        Parameter vector (default ``loop.p0``).
+    shift : bool
+        The run uses a shift-register delay: the checked states are the core states and
+        the stability probe holds the applied delayed value (``applied=`` of the checks).
+    options : MonitorOptions, optional
+        Thresholds.
+
+    Returns
+    -------
+    DivergenceMonitor
+    """
+    o = options or MonitorOptions()
+    x0 = loop.x0() if x0 is None else np.asarray(x0, dtype=float).ravel()
+    p = loop.p0 if p is None else np.asarray(p, dtype=float).ravel()
+    names = loop.states.names[: loop.n_core] if shift else loop.states.names
+    pose, vel = PLANT_STATES.group("pose").names, PLANT_STATES.group("velocity").names
+    ix, iy, ith = (loop.states.index(nm) for nm in pose)
+    iv, iw = (loop.states.index(nm) for nm in vel)
+    box, vmax, wmax = _reference_box(loop, duration)
+    r0 = loop.reference.evaluate(loop.t0)
+    e0 = math.hypot(x0[ix] - r0[0], x0[iy] - r0[1])
+    extent = math.hypot(box[1] - box[0], box[3] - box[2])
+    speed = o.speed_factor * max(vmax, abs(x0[iv])) + o.speed_margin
+    yaw = o.speed_factor * max(wmax, abs(x0[iw])) + o.yaw_rate_margin
+    scale = np.maximum(1.0, np.abs(x0[: len(names)]))
+    scale[[ix, iy]] = extent + 1.0
+    scale[[iv, iw]] = [0.1 * speed, 0.1 * yaw]
+    bounds = DivergenceBounds(
+        box=box,
+        position=o.position_factor * extent + 2.0 * e0 + o.position_margin,
+        speed=speed,
+        yaw_rate=yaw,
+        state=o.state_bound,
+        scale=tuple(float(s) for s in scale),
+    )
+    others = [i for i in range(len(names)) if i not in (ix, iy, ith, iv, iw)]
+    fixed = method == "rk4" and dt is not None
+    probe = _probe_function(loop, float(dt), shift) if fixed and dt is not None else None
+    return DivergenceMonitor(bounds, (ix, iy), (iv, iw), others, loop.t0, duration, dt if fixed else None, method, probe, p, o)
