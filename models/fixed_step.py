@@ -52,6 +52,7 @@ __all__ = [
     "loop_digest",
     "initial_state",
     "integrate",
+    "clear_cache",
     "DELAY_METHODS",
     "DEFAULT_STEPS_PER_CHUNK",
 ]
@@ -331,6 +332,16 @@ def fixed_step_simulator(
         while len(_SIMULATORS) > _CACHE_SIZE:
             _SIMULATORS.popitem(last=False)
     return sim
+
+
+def clear_cache() -> None:
+    """Forget the simulators kept in memory (the compiled libraries on disk stay).
+
+    The next :func:`fixed_step_simulator` call builds (or loads) its simulator again, e.g.
+    after the compiler's availability changed, or to time a cold start.
+    """
+    with _LOCK:
+        _SIMULATORS.clear()
 
 
 def initial_state(loop: ClosedLoop, sim: FixedStepSimulator, x0: np.ndarray, p: np.ndarray) -> np.ndarray:

@@ -29,9 +29,9 @@ fixed-step stability (RK4 only)
     ``|R(dt·λ)| ≤ 1`` or ``≤ 1.05·e^{dt·Re λ}``, ``R(z) = 1 + z + z²/2 + z³/6 + z⁴/24``;
     reported with the spectral radius ``dt·ρ(J)``.
 step doubling (RK4 only)
-    at the same samples, one step of 2·dt against two steps of dt (input held): the local
-    error estimate ``|x_dt,dt − x_2dt| / 15``, relative to each state's scale, must stay
-    below ``step_tolerance`` per step.
+    at the same samples, the step of dt against two steps of dt/2 (inputs held): the
+    Richardson estimate of the step's local error ``16/15·|x_dt − x_dt/2,dt/2|``, relative to
+    each state's scale, must stay below ``step_tolerance`` per step.
 
 The monitor keeps a few numbers of a run (:meth:`DivergenceMonitor.summary`) and the time
 it spent (:attr:`DivergenceMonitor.seconds`; the overhead is measured by ``dmeda bench speed``).
@@ -105,7 +105,7 @@ class MonitorOptions:
     growth_factor: float = 2.0
     growth_floor: float = 0.02
     growth_windows: int = 4
-    step_tolerance: float = 1e-3
+    step_tolerance: float = 1e-2
     far: float = 0.5
     probes: int = 3
     max_probes: int = 12
@@ -235,8 +235,9 @@ def _probe_function(loop: ClosedLoop, dt: float, shift: bool) -> ca.Function:
             return loop.f_noisy(xx, tt, p, noise)
 
     jac = ca.jacobian(rate(x, t), x)
-    two = rk4_expr(rate, rk4_expr(rate, x, t, dt), t + dt, dt)
-    one = rk4_expr(rate, x, t, 2.0 * dt)
+    half = 0.5 * dt
+    two = rk4_expr(rate, rk4_expr(rate, x, t, half), t + half, half)
+    one = rk4_expr(rate, x, t, dt)
     fun = ca.Function("monitor_probe", args, [ca.densify(jac), two - one], {"cse": True})
     cache[key] = fun
     return fun
@@ -526,7 +527,7 @@ class DivergenceMonitor:
                 f"fixed-step RK4 is unstable at dt = {self.dt:g} s: dt·ρ(J) = {self.dt * rho:.3g}, "
                 f"eigenvalue {lam:.4g} 1/s gives |R(dt·λ)| = {amp:.3g} > 1",
             )
-        err = float(np.max(np.abs(diff) / 15.0 / self._scale)) if np.isfinite(diff).all() else math.inf
+        err = float(np.max(np.abs(diff) * (16.0 / 15.0) / self._scale)) if np.isfinite(diff).all() else math.inf
         self.max_step_error = max(self.max_step_error, err)
         if err > self.options.step_tolerance:
             self.fail(

@@ -15,6 +15,7 @@ from dmeda_ctrl.errors import ConfigError, LimitError, ModelError, SimulationErr
 from dmeda_ctrl.models import compiled as compiled_mod
 from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
 from dmeda_ctrl.models.disturbance import DisturbanceSpec, step
+from dmeda_ctrl.models.fixed_step import clear_cache
 from dmeda_ctrl.models.simulate import simulate
 
 PAPER = Config(eso=ESOGains.paper())
@@ -175,9 +176,11 @@ def test_vm_fallback_without_compiler_gives_same_result(monkeypatch, tmp_path):
     loop = closed_loop(reference="circle")
     fast = simulate(loop, 2.0, dt=1e-3)
     monkeypatch.setattr(compiled_mod, "_compiler", lambda: None)
+    clear_cache()  # the compiled simulator of the first run is kept in memory
     with pytest.warns(RuntimeWarning, match="no C compiler found"):
         slow = simulate(loop, 2.0, dt=1e-3)
     assert slow.meta["compiled"] is False
+    clear_cache()
     np.testing.assert_allclose(slow.states, fast.states, rtol=1e-12, atol=1e-12)
 
 
