@@ -43,7 +43,6 @@ from dmeda_ctrl.errors import ModelError
 
 from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
 from .compiled import compile_cached
-from .evaluate import call_into
 from .integrators import rk4_expr, rk4_step
 
 __all__ = [
@@ -122,9 +121,11 @@ class FixedStepSimulator:
     Attributes
     ----------
     chunk : casadi.Function
-        ``sim_chunk(x0, t[1×M], p, noise[2×M]) -> (x_last, <group>[size×M]...)``: the
-        integrator state after the chunk and, per record group (:attr:`groups`), the values
-        of each step's starting sample (module docstring).
+        ``sim_chunk(x0, t[1×M], p, noise[2×M]) -> (x_last, <group>[size×M]..., extremes)``:
+        the integrator state after the chunk, per record group (:attr:`groups`) the values
+        of each step's starting sample (module docstring), and ``extremes[n_record×3]``: the
+        maximum, minimum and sum over the chunk of each recorded state (the divergence
+        monitor's bounds without a pass over the samples in Python; a NaN shows in the sum).
     dt : float
         Step [s].
     steps_per_chunk : int
@@ -229,8 +230,17 @@ def _build_chunk(loop: ClosedLoop, dt: float, n_shift: int, m: int) -> ca.Functi
     ps, ns = ca.MX.sym("p", step.sparsity_in(2)), ca.MX.sym("noise", 2, m)
     out = acc(xs, ts, ca.repmat(ps, 1, m), ns)
     names = [step.name_out(i) for i in range(1, step.n_out())]
+    rec = out[1]  # recorded states (n × M): their extremes and sums for the divergence monitor
+    rows = [rec[i, :] for i in range(rec.size1())]
+    extremes = ca.horzcat(
+        ca.vertcat(*[ca.mmax(r) for r in rows]), ca.vertcat(*[ca.mmin(r) for r in rows]), ca.sum2(rec)
+    )
     return ca.Function(
-        "sim_chunk", [xs, ts, ps, ns], [out[0][:, m - 1], *out[1:]], ["x0", "t", "p", "noise"], ["x_last", *names]
+        "sim_chunk",
+        [xs, ts, ps, ns],
+        [out[0][:, m - 1], *out[1:], extremes],
+        ["x0", "t", "p", "noise"],
+        ["x_last", *names, "extremes"],
     )
 
 
@@ -377,7 +387,7 @@ def integrate(
     n_samples: int,
     t0: float,
     noise: tuple[float, np.random.Generator] | None = None,
-    on_chunk: Callable[[np.ndarray, dict[str, np.ndarray]], None] | None = None,
+    on_chunk: Callable[[np.ndarray, dict[str, np.ndarray], np.ndarray | None], None] | None = None,
 ) -> dict[str, np.ndarray]:
     """Run *sim* for ``n_samples − 1`` steps from *x_start*; returns the record by group.
 
@@ -397,8 +407,9 @@ def integrate(
         Measurement noise: each step's factors ``U(−level, level)`` are drawn from the
         generator in step order (the same sequence whatever the chunking); sample N has none.
     on_chunk : callable, optional
-        ``on_chunk(times, record)`` after each chunk with the new samples (the divergence
-        monitor); it may raise to stop the run.
+        ``on_chunk(times, record, extremes)`` after each chunk with the new samples and the
+        chunk's state extremes (``(3, n_record)``: max, min, sum; ``None`` for a last chunk
+        that runs past the end) — the divergence monitor; it may raise to stop the run.
 
     Returns
     -------
@@ -415,15 +426,25 @@ def integrate(
     x, x_next = np.array(x_start, dtype=float), np.empty(sim.n_state)
     p = np.ascontiguousarray(p, dtype=float)
     n_steps = n_samples - 1
+    extremes = np.zeros((3, sim.n_record))
+    buf, evaluate = sim.chunk.buffer()  # one buffer, re-pointed per chunk (zero copy)
+    buf.set_arg(2, memoryview(p))
+    buf.set_arg(3, memoryview(nz))
     for c in range(n_chunks):
         k0 = c * m
         if noise is not None:
             valid = max(0, min(m, n_steps - k0))
             nz[:valid] = noise[1].uniform(-noise[0], noise[0], size=(valid, 2))
             nz[valid:] = 0.0
-        call_into(sim.chunk, [x, times[k0 : k0 + m], p, nz], [x_next, *(b[k0 : k0 + m] for b in buffers)])
+        buf.set_arg(0, memoryview(x))
+        buf.set_arg(1, memoryview(times[k0 : k0 + m]))
+        buf.set_res(0, memoryview(x_next))
+        for i, b in enumerate(buffers):
+            buf.set_res(i + 1, memoryview(b[k0 : k0 + m]))
+        buf.set_res(len(buffers) + 1, memoryview(extremes))
+        evaluate()
         x, x_next = x_next, x
         if on_chunk is not None:
             k1 = min(k0 + m, n_samples)
-            on_chunk(times[k0:k1], {name: b[k0:k1] for name, b in rec.items()})
+            on_chunk(times[k0:k1], {name: b[k0:k1] for name, b in rec.items()}, extremes if k1 == k0 + m else None)
     return {name: b[:n_samples] for name, b in rec.items()}

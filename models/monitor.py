@@ -19,15 +19,17 @@ speeds
     ``yaw_rate_margin``); any other state (observer, controller, delay states) beyond
     ``state_bound`` in magnitude.
 exponential growth
-    the spread (max − min) of v and ω within consecutive windows of ``growth_window``
-    seconds, relative to their bounds, grows by ``growth_factor`` or more in each of
-    ``growth_windows`` consecutive windows and exceeds ``growth_floor``.
+    the spread (max − min) of v and ω within consecutive windows of at least
+    ``growth_window`` seconds (whole checked chunks: a window closes with the first chunk
+    that completes it), relative to their bounds, grows by ``growth_factor`` or more in each
+    of ``growth_windows`` consecutive windows and exceeds ``growth_floor``.
 fixed-step stability (RK4 only)
     at the start, at a few evenly spaced samples and wherever the state has moved far from
     the last check, the Jacobian ``J = ∂ẋ/∂x`` is evaluated and every eigenvalue λ must keep
     ``dt·λ`` inside the RK4 stability region where the exact flow is stable:
     ``|R(dt·λ)| ≤ 1`` or ``≤ 1.05·e^{dt·Re λ}``, ``R(z) = 1 + z + z²/2 + z³/6 + z⁴/24``;
-    reported with the spectral radius ``dt·ρ(J)``.
+    reported with the spectral radius ``dt·ρ(J)``.  When ``dt·‖J‖∞ ≤ 1`` no eigenvalue is
+    computed: then ``|dt·λ| ≤ 1`` for all of them and ``|R − e^z| ≤ 0.01`` there.
 step doubling (RK4 only)
     at the same samples, the step of dt against two steps of dt/2 (inputs held): the
     Richardson estimate of the step's local error ``16/15·|x_dt − x_dt/2,dt/2|``, relative to
@@ -107,8 +109,8 @@ class MonitorOptions:
     growth_windows: int = 4
     step_tolerance: float = 1e-2
     far: float = 0.5
-    probes: int = 3
-    max_probes: int = 12
+    probes: int = 2
+    max_probes: int = 6
 
     def __post_init__(self) -> None:
         for name in (
@@ -299,8 +301,11 @@ class DivergenceMonitor:
         if self._probe is not None and p is not None:
             self._probe.args[2][:] = p
         self._scale = np.asarray(bounds.scale, dtype=float)
+        self._watch = np.concatenate([self.others, np.asarray(self.velocity, dtype=int)])
+        self._others = [int(i) for i in self.others]
+        self._vel = list(self.velocity)
         self._spreads: deque[float] = deque(maxlen=self.options.growth_windows + 1)
-        self._window: tuple[int, np.ndarray, np.ndarray] | None = None
+        self._window: tuple[float, list[float], list[float]] | None = None
         o = self.options
         self._planned = [self.t0 + self.duration * (i + 1) / (o.probes + 1) for i in range(o.probes)]
         self._planned = [t for t in self._planned if math.isfinite(t)]
@@ -349,7 +354,7 @@ class DivergenceMonitor:
         """
         return {
             "probes": self.probes,
-            "max_dt_spectral_radius": self.max_dt_rho if self.probes else None,
+            "max_dt_spectral_radius": self.max_dt_rho if self.probes else None,  # or its bound dt·‖J‖∞ ≤ 1
             "max_step_error": self.max_step_error if self.probes else None,
             "position_bound_m": self.bounds.position,
             "speed_bound_m_s": self.bounds.speed,
@@ -373,7 +378,7 @@ class DivergenceMonitor:
         begin = time.perf_counter()
         try:
             x = np.asarray(state, dtype=float)
-            self._bounds(np.array([t], dtype=float), x[None, :])
+            self._bounds(np.array([t], dtype=float), x[None, :], None)
             self._check_probe(t, x, None if applied is None else np.asarray(applied, dtype=float))
         finally:
             self.seconds += time.perf_counter() - begin
@@ -393,7 +398,13 @@ class DivergenceMonitor:
         x = np.asarray(state, dtype=float)[None, :]
         self.check_chunk(np.array([t], dtype=float), x, None if applied is None else np.asarray(applied)[None, :])
 
-    def check_chunk(self, times: np.ndarray, states: np.ndarray, applied: np.ndarray | None = None) -> None:
+    def check_chunk(
+        self,
+        times: np.ndarray,
+        states: np.ndarray,
+        applied: np.ndarray | None = None,
+        extremes: np.ndarray | None = None,
+    ) -> None:
         """Check consecutive samples (in time order).
 
         Parameters
@@ -404,12 +415,15 @@ class DivergenceMonitor:
             States (further columns are ignored).
         applied : ndarray (k, w), optional
             The delayed value applied at each sample (shift-register delay).
+        extremes : ndarray (3, >= n), optional
+            Precomputed maximum, minimum and sum of each state over the chunk (the compiled
+            simulator's; saves the reductions).
         """
         if times.size == 0:
             return
         begin = time.perf_counter()
         try:
-            self._bounds(times, states)
+            self._bounds(times, states, extremes)
             if self._probe is not None and self.probes < self.options.max_probes:
                 due = bool(self._planned) and times[-1] >= self._planned[0]
                 if due:
@@ -419,71 +433,75 @@ class DivergenceMonitor:
         finally:
             self.seconds += time.perf_counter() - begin
 
-    def _bounds(self, times: np.ndarray, rows: np.ndarray) -> None:
-        states = rows[:, : self.n]
-        rel = (times - self.t0) / self.options.growth_window
-        wid = np.floor(rel).astype(np.int64)
-        starts = np.concatenate(([0], np.flatnonzero(np.diff(wid)) + 1))
-        hi = np.maximum.reduceat(states, starts, axis=0)
-        lo = np.minimum.reduceat(states, starts, axis=0)
-        chunk_hi, chunk_lo = hi.max(axis=0), lo.min(axis=0)
-        if not (np.isfinite(chunk_hi).all() and np.isfinite(chunk_lo).all()):
-            self._locate(times, states, lambda s: ~np.isfinite(s).all(axis=1), "non-finite state")
-        self._limits(times, states, chunk_lo, chunk_hi)
-        self._growth(times, wid[starts], lo, hi)
+    def _bounds(self, times: np.ndarray, states: np.ndarray, extremes: np.ndarray | None) -> None:
+        st = states[:, : self.n]
+        if extremes is not None:
+            hi, lo, total = (extremes[i, : self.n].tolist() for i in range(3))
+        else:
+            hi, lo = st.max(axis=0).tolist(), st.min(axis=0).tolist()
+            total = hi
+        self._limits(times, st, lo, hi)  # NaN compares False: the finiteness test follows
+        if not math.isfinite(sum(hi) + sum(lo) + sum(total)):
+            self._locate(times, st, lambda s: ~np.isfinite(s).all(axis=1), "non-finite state")
+        self._growth(times, lo, hi)
 
-    def _limits(self, times: np.ndarray, states: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+    def _limits(self, times: np.ndarray, states: np.ndarray, lo: list[float], hi: list[float]) -> None:
         b = self.bounds
         ix, iy = self.position
         x0, x1, y0, y1 = b.box
-        if lo[ix] < x0 - b.position or hi[ix] > x1 + b.position or lo[iy] < y0 - b.position or hi[iy] > y1 + b.position:
+        d = b.position
+        if lo[ix] < x0 - d or hi[ix] > x1 + d or lo[iy] < y0 - d or hi[iy] > y1 + d:
 
             def far(s: np.ndarray) -> np.ndarray:
                 dx = np.maximum(np.maximum(x0 - s[:, ix], s[:, ix] - x1), 0.0)
                 dy = np.maximum(np.maximum(y0 - s[:, iy], s[:, iy] - y1), 0.0)
-                return np.hypot(dx, dy) > b.position
+                return np.hypot(dx, dy) > d
 
             k = self._first(states, far)
-            d = math.hypot(max(x0 - states[k, ix], states[k, ix] - x1, 0.0), max(y0 - states[k, iy], states[k, iy] - y1, 0.0))
-            self.fail(float(times[k]), f"position {d:.3g} m away from the reference (bound {b.position:.3g} m)")
+            dist = math.hypot(
+                max(x0 - states[k, ix], states[k, ix] - x1, 0.0), max(y0 - states[k, iy], states[k, iy] - y1, 0.0)
+            )
+            self.fail(float(times[k]), f"position {dist:.3g} m away from the reference (bound {d:.3g} m)")
         for col, bound, label, unit in (
             (self.velocity[0], b.speed, "speed |v|", "m/s"),
             (self.velocity[1], b.yaw_rate, "yaw rate |omega|", "rad/s"),
         ):
             if max(hi[col], -lo[col]) > bound:
                 k = self._first(states, lambda s, c=col, lim=bound: np.abs(s[:, c]) > lim)
-                self.fail(float(times[k]), f"{label} = {abs(states[k, col]):.3g} {unit} beyond the bound {bound:.3g} {unit}")
-        if self.others.size:
-            mag = np.maximum(hi[self.others], -lo[self.others])
-            if mag.max() > b.state:
-                k = self._first(states, lambda s: (np.abs(s[:, self.others]) > b.state).any(axis=1))
-                j = int(self.others[np.argmax(np.abs(states[k, self.others]))])
-                self.fail(float(times[k]), f"state {j} = {states[k, j]:.3g} beyond the bound {b.state:.3g}")
+                self.fail(
+                    float(times[k]), f"{label} = {abs(states[k, col]):.3g} {unit} beyond the bound {bound:.3g} {unit}"
+                )
+        if self._others and max(max(hi[i], -lo[i]) for i in self._others) > b.state:
+            k = self._first(states, lambda s: (np.abs(s[:, self.others]) > b.state).any(axis=1))
+            j = int(self.others[np.argmax(np.abs(states[k, self.others]))])
+            self.fail(float(times[k]), f"state {j} = {states[k, j]:.3g} beyond the bound {b.state:.3g}")
 
-    def _growth(self, times: np.ndarray, wids: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+    def _growth(self, times: np.ndarray, lo: list[float], hi: list[float]) -> None:
+        """Accumulate the v/ω range into the open window; close it once it spans growth_window."""
         iv, iw = self.velocity
-        for i, w in enumerate(wids):
-            whi, wlo = hi[i, [iv, iw]], lo[i, [iv, iw]]
-            if self._window is not None and self._window[0] == w:
-                whi, wlo = np.maximum(whi, self._window[1]), np.minimum(wlo, self._window[2])
-            elif self._window is not None:
-                self._close_window(times)
-            self._window = (int(w), whi, wlo)
+        t_start = self._window[0] if self._window is not None else float(times[0])
+        if self._window is not None:
+            _, h, l = self._window
+            h = [max(h[0], hi[iv]), max(h[1], hi[iw])]
+            l = [min(l[0], lo[iv]), min(l[1], lo[iw])]
+        else:
+            h, l = [hi[iv], hi[iw]], [lo[iv], lo[iw]]
+        if float(times[-1]) - t_start >= self.options.growth_window:
+            self._window = None
+            self._spread(h[0] - l[0], h[1] - l[1], float(times[-1]), float(times[-1]) - t_start)
+        else:
+            self._window = (t_start, h, l)
 
-    def _close_window(self, times: np.ndarray) -> None:
-        if self._window is None:
-            return
-        _, whi, wlo = self._window
-        spread = float(max((whi[0] - wlo[0]) / self.bounds.speed, (whi[1] - wlo[1]) / self.bounds.yaw_rate))
-        self._spreads.append(spread)
+    def _spread(self, span_v: float, span_w: float, t: float, length: float) -> None:
+        """Record the relative v/ω spread of a closed window; fail on sustained exponential growth."""
         o = self.options
+        spread = max(span_v / self.bounds.speed, span_w / self.bounds.yaw_rate)
+        self._spreads.append(spread)
+        if not spread >= o.growth_floor or len(self._spreads) <= o.growth_windows:
+            return
         s = list(self._spreads)
-        if len(s) == o.growth_windows + 1 and s[-1] >= o.growth_floor:
-            if all(b >= o.growth_factor * a and a > 0 for a, b in zip(s[:-1], s[1:])):
-                total = s[-1] / s[0]
-                span = o.growth_windows * o.growth_window
-                t = self.t0 + (self._window[0] + 1) * o.growth_window
-                self.fail(min(t, float(times[-1])), f"exponential growth of the speed oscillation (x{total:.3g} in {span:g} s)")
+        if all(b >= o.growth_factor * a and a > 0 for a, b in zip(s[:-1], s[1:])):
+            self.fail(t, f"exponential growth of the speed oscillation (x{s[-1] / s[0]:.3g} over {o.growth_windows} windows of {length:.3g} s)")
 
     def _first(self, states: np.ndarray, bad: Any) -> int:
         mask = np.asarray(bad(states))
@@ -495,12 +513,10 @@ class DivergenceMonitor:
     def _far(self, row: np.ndarray) -> bool:
         if self._last_probe is None:
             return True
-        x = row[: self.n]
-        ref = self._last_probe
-        rel = np.abs(x[self.others] - ref[self.others]) / np.maximum(self._scale[self.others], np.abs(ref[self.others]))
-        vel = list(self.velocity)
-        rel_v = np.abs(x[vel] - ref[vel]) / np.maximum(self._scale[vel], np.abs(ref[vel]))
-        return bool(max(rel.max(initial=0.0), rel_v.max()) > self.options.far)
+        idx = self._watch
+        ref = self._last_probe[idx]
+        rel = np.abs(row[idx] - ref) / np.maximum(self._scale[idx], np.abs(ref))
+        return bool(rel.max() > self.options.far)
 
     def _check_probe(self, t: float, row: np.ndarray, applied: np.ndarray | None) -> None:
         if self._probe is None or self.dt is None:
@@ -514,11 +530,17 @@ class DivergenceMonitor:
         self.probes += 1
         self._last_probe = np.array(row[: self.n], dtype=float)
         n = self.n
-        eig = np.linalg.eigvals(jac.reshape(n, n, order="F")) if np.isfinite(jac).all() else np.array([np.inf])
-        self._eig = eig
-        rho = float(np.max(np.abs(eig))) if eig.size else 0.0
+        jm = jac.reshape(n, n, order="F")
+        bound = float(np.abs(jm).sum(axis=1).max())  # ρ(J) ≤ ‖J‖∞ (NaN if not finite)
+        if self.dt * bound <= 1.0:
+            # |z| ≤ 1: |R(z) − e^z| ≤ 0.01 ≤ 0.05·e^{Re z}: inside the accepted region, no eigenproblem
+            eig, rho = np.zeros(0, dtype=complex), bound
+        else:
+            eig = np.linalg.eigvals(jm) if math.isfinite(bound) else np.array([complex(np.inf)])
+            rho = float(np.max(np.abs(eig)))
+            self._eig = eig
         self.max_dt_rho = max(self.max_dt_rho, self.dt * rho)
-        bad = _unstable(self.dt, eig) if np.isfinite(eig).all() else np.array([True])
+        bad = _unstable(self.dt, eig) if np.isfinite(eig).all() else np.ones(eig.size, dtype=bool)
         if bad.any():
             lam = eig[bad][np.argmax(np.abs(eig[bad]))] if np.isfinite(eig).all() else complex(np.inf)
             amp = float(np.abs(rk4_amplification(self.dt * lam))) if np.isfinite(lam) else math.inf
@@ -537,8 +559,15 @@ class DivergenceMonitor:
             )
 
 
-def _reference_box(loop: ClosedLoop, duration: float) -> tuple[tuple[float, float, float, float], float, float]:
-    """Bounding box of the reference positions over the run, max |v_r| and max |ω_r|."""
+_BOXES: weakref.WeakKeyDictionary[ClosedLoop, dict[float, tuple[Any, ...]]] = weakref.WeakKeyDictionary()
+
+
+def _reference_box(loop: ClosedLoop, duration: float) -> tuple[Any, ...]:
+    """Bounding box of the reference positions over the run, max |v_r| and max |ω_r| (cached)."""
+    cache = _BOXES.setdefault(loop, {})
+    found = cache.get(duration)
+    if found is not None:
+        return found  # type: ignore[no-any-return]
     t0 = loop.t0
     n = 2001 if math.isfinite(duration) else 1
     times = t0 + np.linspace(0.0, duration if math.isfinite(duration) else 0.0, n)
@@ -546,7 +575,11 @@ def _reference_box(loop: ClosedLoop, duration: float) -> tuple[tuple[float, floa
     if not np.isfinite(refs).all():
         raise ModelError("the reference is not finite over the simulated interval")
     box = (float(refs[:, 0].min()), float(refs[:, 0].max()), float(refs[:, 1].min()), float(refs[:, 1].max()))
-    return box, float(np.abs(refs[:, 3]).max()), float(np.abs(refs[:, 4]).max())
+    out = (box, float(np.abs(refs[:, 3]).max()), float(np.abs(refs[:, 4]).max()), refs[0])
+    if len(cache) > 64:
+        cache.clear()
+    cache[duration] = out
+    return out
 
 
 def divergence_monitor(
@@ -594,8 +627,7 @@ def divergence_monitor(
     pose, vel = PLANT_STATES.group("pose").names, PLANT_STATES.group("velocity").names
     ix, iy, ith = (loop.states.index(nm) for nm in pose)
     iv, iw = (loop.states.index(nm) for nm in vel)
-    box, vmax, wmax = _reference_box(loop, duration)
-    r0 = loop.reference.evaluate(loop.t0)
+    box, vmax, wmax, r0 = _reference_box(loop, duration)
     e0 = math.hypot(x0[ix] - r0[0], x0[iy] - r0[1])
     extent = math.hypot(box[1] - box[0], box[3] - box[2])
     speed = o.speed_factor * max(vmax, abs(x0[iv])) + o.speed_margin

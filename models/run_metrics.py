@@ -27,6 +27,15 @@ from .metrics import TrackingMetrics
 __all__ = ["MetricsAccumulator"]
 
 
+def _peak(values: np.ndarray) -> float:
+    """max |values| without a temporary array (NaN propagates)."""
+    return float(max(values.max(), -values.min())) if values.size else -math.inf
+
+
+def _squares(values: np.ndarray) -> float:
+    return float(np.einsum("i,i->", values, values))
+
+
 class _Stat:
     """Running maximum of |x|, sum of squares and count of one signal."""
 
@@ -40,10 +49,10 @@ class _Stat:
     def add(self, values: np.ndarray, rms: bool = True) -> None:
         if values.size == 0:
             return
-        peak = float(np.max(np.abs(values)))
+        peak = _peak(values)
         self.peak = math.nan if math.isnan(peak) or math.isnan(self.peak) else max(self.peak, peak)
         if rms:
-            self.squares += float(np.einsum("i,i->", values, values))
+            self.squares += _squares(values)
         self.count += values.size
 
     def max(self) -> float:
@@ -51,6 +60,16 @@ class _Stat:
 
     def rms(self) -> float:
         return math.sqrt(self.squares / self.count) if self.count else math.nan
+
+
+def _steady_start(t: np.ndarray, origin: float, offset: float) -> int:
+    """First index with ``t - origin >= offset`` (t sorted), exactly as the boolean test."""
+    k = int(np.searchsorted(t, origin + offset, side="left"))
+    while k > 0 and t[k - 1] - origin >= offset:
+        k -= 1
+    while k < t.size and not (t[k] - origin >= offset):
+        k += 1
+    return k
 
 
 class MetricsAccumulator:
@@ -95,12 +114,21 @@ class MetricsAccumulator:
         self._estimation = False
         self._commands = False
 
-    def _keep(self, t: np.ndarray) -> np.ndarray:
-        """Samples outside the start-up and edge windows (as :func:`~.metrics.estimation_mask`)."""
-        keep = ~((t >= self.t0) & (t < self.t0 + self.startup_window))
-        for edge in self.edges:
-            keep &= ~((t >= edge) & (t < edge + self.edge_window))
-        return keep
+    def _kept(self, t: np.ndarray) -> list[slice]:
+        """Slices of the samples outside the start-up window ``[t0, t0 + startup)`` and the
+        edge windows ``[e, e + edge_window)`` (as :func:`~.metrics.estimation_mask`; t sorted)."""
+        cut = np.zeros(t.size + 1, dtype=np.int64)
+        windows = [(self.t0, self.t0 + self.startup_window), *((e, e + self.edge_window) for e in self.edges)]
+        for lo, hi in windows:
+            a, b = int(np.searchsorted(t, lo, "left")), int(np.searchsorted(t, hi, "left"))
+            if b > a:
+                cut[a] += 1
+                cut[b] -= 1
+        if not cut.any():
+            return [slice(0, t.size)]
+        inside = np.cumsum(cut[:-1]) > 0
+        flips = np.flatnonzero(np.diff(np.concatenate(([1], inside.astype(np.int8), [1]))))
+        return [slice(int(a), int(b)) for a, b in zip(flips[0::2], flips[1::2])]
 
     def add(
         self,
@@ -117,7 +145,7 @@ class MetricsAccumulator:
         Parameters
         ----------
         t : ndarray (k,)
-            Sample times.
+            Sample times (increasing).
         states : ndarray (k, >= 5)
             ``(x, y, θ, v, ω, ...)`` (only v and ω are read).
         refs : ndarray (k, >= 5)
@@ -134,44 +162,40 @@ class MetricsAccumulator:
         s = self._s
         ex, ey, eth = errors[:, 0], errors[:, 1], errors[:, 2]
         ep = np.sqrt(ex * ex + ey * ey)
-        steady = (t - self.t0) >= self.settle_time
+        k = _steady_start(t, self.t0, self.settle_time)
         s["ep"].add(ep)
         s["ey"].add(ey)
         s["ex"].add(ex, rms=False)
         s["eth"].add(eth)
-        if steady.any():
-            s["ep_ss"].add(ep[steady])
-            s["ey_ss"].add(ey[steady], rms=False)
+        s["ep_ss"].add(ep[k:])
+        s["ey_ss"].add(ey[k:], rms=False)
         s["dv"].add(states[:, 3] - refs[:, 3])
         s["dw"].add(states[:, 4] - refs[:, 4])
         self._final = float(ep[-1])
         if self._e0 is None:
             self._e0 = float(ey[0])
         if abs(self._e0) > self.lateral_tolerance:
-            self._swing = float(np.maximum(self._swing, np.max(-np.sign(self._e0) * ey)))
+            swing = float(ey.max() if self._e0 < 0 else -ey.min())
+            self._swing = math.nan if math.isnan(swing) else max(self._swing, swing)
         self._add_itae(t, ep)
         if z2 is not None and xt is not None:
             self._estimation = True
-            keep = self._keep(t)
-            err = np.abs(z2 - xt)[keep]
-            s["est"].add(err[:, 0])
-            s["est_w"].add(err[:, 1], rms=False)
+            for part in self._kept(t):
+                s["est"].add(z2[part, 0] - xt[part, 0])
+                s["est_w"].add(z2[part, 1] - xt[part, 1], rms=False)
         if commands is not None:
             self._commands = True
             s["cv"].add(commands[:, 0] - states[:, 3])
             s["cw"].add(commands[:, 1] - states[:, 4])
 
     def _add_itae(self, t: np.ndarray, ep: np.ndarray) -> None:
-        rel = t - self.t0
-        if self._last is not None:
-            rel = np.concatenate(([self._last[0] - self.t0], rel))
-            tt = np.concatenate(([self._last[0]], t))
-            ee = np.concatenate(([self._last[1]], ep))
-        else:
-            tt, ee = t, ep
-        if tt.size > 1:
-            self._itae += float(np.sum(0.5 * np.diff(tt) * (rel[1:] * ee[1:] + rel[:-1] * ee[:-1])))
-        self._last = (float(t[-1]), float(ep[-1]))
+        g = (t - self.t0) * ep
+        if self._last is not None:  # the trapezoid between the previous chunk and this one
+            t_prev, g_prev = self._last
+            self._itae += float(0.5 * (t[0] - t_prev) * (g[0] + g_prev))
+        if t.size > 1:
+            self._itae += 0.5 * float(np.einsum("i,i->", np.diff(t), g[1:] + g[:-1]))
+        self._last = (float(t[-1]), float(g[-1]))
 
     def result(self) -> TrackingMetrics:
         """The metrics of every sample added so far.

@@ -191,8 +191,8 @@ def _simulate_fixed(
         head = x_start[loop.n_core : loop.n_core + sim.delay_width] if sim.n_shift else None
         mon.start(loop.t0, x_start[: sim.n_record], head)
 
-        def on_chunk(times: np.ndarray, rec: dict[str, np.ndarray]) -> None:
-            mon.check_chunk(times, rec["states"], rec.get("applied"))
+        def on_chunk(times: np.ndarray, rec: dict[str, np.ndarray], extremes: np.ndarray | None) -> None:
+            mon.check_chunk(times, rec["states"], rec.get("applied"), extremes)
 
     noise = (loop.options.noise, make_rng(seed)) if loop.options.noise > 0 else None
     rec = integrate(sim, x_start, p, n_steps + 1, loop.t0, noise, on_chunk)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import sys
 import time
 
 from ..errors import ConfigError
@@ -199,22 +200,25 @@ def _controller_estimate_metrics(loop, result) -> dict:
     return out
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the tracking simulation and report the metrics."""
-    _check_args(args)
-    from ..models.closed_loop import ClosedLoopOptions, closed_loop
-    from ..models.disturbance import disturbance_from_spec
+def _problem(args: argparse.Namespace):
+    """Config, reference and duration from the arguments (cheap; before any simulation work)."""
     from ..models.reference import reference_from_spec
-    from ..models.simulate import simulate
-    from ..models.velocity import get_velocity_controller
 
-    start = time.perf_counter()
     config = _config(args)
     reference = reference_from_spec(args.reference)
-    controller = get_velocity_controller(args.controller, config)
     duration = args.duration
     if duration is None:
         duration = reference.duration if reference.duration else _DEFAULT_DURATION
+    return config, reference, float(duration)
+
+
+def _loop(args: argparse.Namespace, config, reference):
+    """The closed loop of the arguments."""
+    from ..models.closed_loop import ClosedLoopOptions, closed_loop
+    from ..models.disturbance import disturbance_from_spec
+    from ..models.velocity import get_velocity_controller
+
+    controller = get_velocity_controller(args.controller, config)
     options = ClosedLoopOptions(
         torque_limit=args.torque_limit,
         delay=args.delay,
@@ -222,29 +226,58 @@ def run(args: argparse.Namespace) -> int:
         use_eso=not args.no_eso,
         delay_signal=args.delay_signal,
     )
-    loop = closed_loop(config, reference, disturbance_from_spec(args.disturbance), controller, options)
-    result = simulate(
-        loop, duration, dt=args.dt, method=args.method, seed=args.seed, initial_offset=args.initial_offset
-    )
-    payload = dict(result.metrics.to_dict())
-    payload.update(_controller_estimate_metrics(loop, result))
-    payload.update(
+    return closed_loop(config, reference, disturbance_from_spec(args.disturbance), controller, options)
+
+
+def _settings(args: argparse.Namespace, config, reference, duration: float) -> dict:
+    return dict(
         controller=args.controller,
         reference=reference.name,
         disturbance=args.disturbance,
-        duration=float(duration),
+        duration=duration,
         dt=args.dt,
         method=args.method,
         seed=args.seed,
         noise=args.noise,
-        delay=result.meta.get("delay", 0.0),
         delay_signal=args.delay_signal,
         eso_beta1=config.eso.beta1,
         eso_beta2=config.eso.beta2,
         use_eso=not args.no_eso,
         initial_offset=args.initial_offset,
-        compiled=result.meta.get("compiled"),
     )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the tracking simulation and report the metrics.
+
+    A diverged run (:class:`~dmeda_ctrl.errors.DivergenceError`) exits 1 with one line on
+    stderr, writes no plot or CSV, and with ``--json`` still prints one JSON object
+    (``"diverged": true``, the reason and the time).
+    """
+    _check_args(args)
+    from ..cli import emit
+    from ..errors import DivergenceError
+    from ..models.simulate import check_run, simulate
+
+    start = time.perf_counter()
+    config, reference, duration = _problem(args)
+    check_run(duration, args.dt, args.method, args.delay)
+    loop = _loop(args, config, reference)
+    settings = _settings(args, config, reference, duration)
+    try:
+        result = simulate(
+            loop, duration, dt=args.dt, method=args.method, seed=args.seed, initial_offset=args.initial_offset
+        )
+    except DivergenceError as exc:
+        failed = dict(settings, diverged=True, reason=exc.reason, diverged_at_s=exc.t, error=str(exc))
+        failed["wall_time_s"] = time.perf_counter() - start
+        if getattr(args, "json", False):
+            emit(args, failed)
+        sys.stderr.write(f"dmeda track: error: {exc}\n")
+        return 1
+    payload = dict(result.metrics.to_dict())
+    payload.update(_controller_estimate_metrics(loop, result))
+    payload.update(settings, diverged=False, delay=result.meta.get("delay", 0.0), compiled=result.meta.get("compiled"))
     if args.plot:
         result.plot(args.plot)
         payload["plot"] = str(args.plot)
@@ -252,7 +285,5 @@ def run(args: argparse.Namespace) -> int:
         result.save_csv(args.csv)
         payload["csv"] = str(args.csv)
     payload["wall_time_s"] = time.perf_counter() - start
-    from ..cli import emit
-
     emit(args, payload, lambda: _text(payload))
     return 0
