@@ -32,7 +32,7 @@ __all__ = ["COMMANDS", "main", "build_parser", "emit", "parse_point", "ArgumentP
 
 #: Subcommand name -> module implementing it (imported when the parser is built).
 COMMANDS: Registry[ModuleType] = Registry("command", normalise_names=False)
-for _name in ("plan", "optimize", "track", "analyse", "report", "fmu", "bench", "demo"):
+for _name in ("plan", "optimize", "track", "sweep", "analyse", "report", "fmu", "bench", "demo"):
     COMMANDS.register(_name, f"dmeda_ctrl.commands.{_name}")
 
 EXIT_OK = 0

@@ -1,0 +1,655 @@
+"""Robustness of a tracking design to parameter uncertainty: Monte Carlo and worst case.
+
+A study varies closed-loop parameters by name (the ``parameters`` layout of
+:class:`~dmeda_ctrl.models.closed_loop.ClosedLoop`: plant ``mass``, ``inertia``,
+``friction_theta``, ``disturbance_x``, …, and the gains) with one distribution each::
+
+    mass=normal(20,2)             mean 20, standard deviation 2
+    friction_theta=uniform(1.5,2.5)
+    disturbance_x=scale(0.8,1.2)  the nominal value times U(0.8, 1.2)
+    kv=loguniform(50,200)
+
+The controllers keep their nominal design (they use the configured robot model); only the
+simulated plant (and any varied gain) changes.  Samples are a Latin hypercube, a scrambled
+Sobol sequence (:mod:`scipy.stats.qmc`) or plain random, mapped through each distribution's
+quantile function; one seed gives one :class:`numpy.random.Generator`, which draws the design
+and the per-run noise seeds, so a study is reproducible and identical whatever executes it.
+
+Runs are evaluated in tasks of :func:`~dmeda_ctrl.models.batch.simulate_batch` (CasADi map
+over threads) by an executor: ``serial``, ``thread``, ``process`` (a local process pool) or
+``dask`` (a ``dask.distributed`` scheduler address, or a ``Client``).  Only metrics are kept per
+run (bounded memory).  :func:`worst_case_search` maximises a metric over the parameter box
+with a continuous optimiser of :mod:`dmeda_ctrl.optim`.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dmeda_ctrl.config import Config, default_config
+from dmeda_ctrl.errors import AnalysisError, ConfigError
+from dmeda_ctrl.limits import check_limit
+from dmeda_ctrl.models.batch import METRIC_NAMES, BatchResult, simulate_batch
+from dmeda_ctrl.models.closed_loop import ClosedLoop, ClosedLoopOptions, closed_loop
+from dmeda_ctrl.options import require_int, require_positive
+from dmeda_ctrl.rng import make_rng
+
+__all__ = [
+    "DISTRIBUTIONS",
+    "SAMPLINGS",
+    "EXECUTORS",
+    "Distribution",
+    "parse_distribution",
+    "parse_distributions",
+    "LoopSpec",
+    "sample_parameters",
+    "RobustnessResult",
+    "WorstCase",
+    "robustness_study",
+    "worst_case_search",
+]
+
+#: Distribution kinds and their arguments.
+DISTRIBUTIONS = {
+    "normal": ("mean", "std"),
+    "uniform": ("low", "high"),
+    "scale": ("low", "high"),
+    "loguniform": ("low", "high"),
+}
+SAMPLINGS = ("lhs", "sobol", "random")
+EXECUTORS = ("serial", "thread", "process", "dask")
+_SPEC = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*([A-Za-z_]+)\s*\(([^()]*)\)\s*$")
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """One parameter's distribution.
+
+    Parameters
+    ----------
+    kind : str
+        A key of :data:`DISTRIBUTIONS`.
+    a, b : float
+        Its two arguments (mean/std, or low/high; ``scale``: factors on the nominal value).
+    """
+
+    kind: str
+    a: float
+    b: float
+
+    def __post_init__(self) -> None:
+        if self.kind not in DISTRIBUTIONS:
+            close = difflib.get_close_matches(self.kind, list(DISTRIBUTIONS), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ConfigError(f"unknown distribution {self.kind!r}{hint} valid: {', '.join(DISTRIBUTIONS)}")
+        for name, v in zip(DISTRIBUTIONS[self.kind], (self.a, self.b)):
+            if not math.isfinite(v):
+                raise ConfigError(f"{self.kind}: {name} must be finite, got {v!r}")
+        if self.kind == "normal" and not self.b > 0:
+            raise ConfigError(f"normal: std must be > 0, got {self.b:g}")
+        if self.kind != "normal" and not self.a < self.b:
+            raise ConfigError(f"{self.kind}: low must be < high, got ({self.a:g}, {self.b:g})")
+        if self.kind == "loguniform" and not self.a > 0:
+            raise ConfigError(f"loguniform: low must be > 0, got {self.a:g}")
+
+    def __str__(self) -> str:
+        return f"{self.kind}({self.a:g}, {self.b:g})"
+
+    def values(self, u: np.ndarray, nominal: float) -> np.ndarray:
+        """Quantile transform of uniform samples *u* in (0, 1).
+
+        Parameters
+        ----------
+        u : ndarray
+            Uniform samples.
+        nominal : float
+            The parameter's nominal value (``scale``).
+
+        Returns
+        -------
+        ndarray
+        """
+        u = np.clip(np.asarray(u, dtype=float), 1e-12, 1.0 - 1e-12)
+        if self.kind == "normal":
+            from scipy.special import ndtri
+
+            return self.a + self.b * ndtri(u)
+        if self.kind == "uniform":
+            return self.a + (self.b - self.a) * u
+        if self.kind == "scale":
+            return nominal * (self.a + (self.b - self.a) * u)
+        return np.exp(math.log(self.a) + (math.log(self.b) - math.log(self.a)) * u)
+
+    def bounds(self, nominal: float) -> tuple[float, float]:
+        """The box of the worst-case search (normal: mean ± 3 std).
+
+        Parameters
+        ----------
+        nominal : float
+            The parameter's nominal value (``scale``).
+
+        Returns
+        -------
+        tuple of float
+        """
+        if self.kind == "normal":
+            return self.a - 3 * self.b, self.a + 3 * self.b
+        if self.kind == "scale":
+            lo, hi = sorted((nominal * self.a, nominal * self.b))
+            return lo, hi
+        return self.a, self.b
+
+
+def parse_distribution(text: str) -> tuple[str, Distribution]:
+    """Parse ``NAME=KIND(A,B)`` (e.g. ``mass=normal(20,2)``).
+
+    Parameters
+    ----------
+    text : str
+        The specification.
+
+    Returns
+    -------
+    tuple
+        ``(name, Distribution)``.
+    """
+    match = _SPEC.match(str(text))
+    if match is None:
+        raise ConfigError(f"parameter distribution must look like NAME=KIND(A,B), e.g. mass=normal(20,2); got {text!r}")
+    name, kind, args = match.groups()
+    parts = [a.strip() for a in args.split(",")]
+    if kind in DISTRIBUTIONS and len(parts) != 2:
+        raise ConfigError(f"{kind} takes 2 arguments ({', '.join(DISTRIBUTIONS[kind])}), got {args!r} in {text!r}")
+    try:
+        a, b = (float(p) for p in parts[:2]) if len(parts) >= 2 else (math.nan, math.nan)
+    except ValueError:
+        raise ConfigError(f"distribution arguments must be numbers, got {args!r} in {text!r}") from None
+    return name, Distribution(kind, a, b)
+
+
+def parse_distributions(specs: Sequence[str], loop: ClosedLoop | None = None) -> dict[str, Distribution]:
+    """Parse several specifications; names are checked against *loop*'s parameters.
+
+    Parameters
+    ----------
+    specs : sequence of str
+        ``NAME=KIND(A,B)`` strings.
+    loop : ClosedLoop, optional
+        Closed loop whose ``parameters`` layout must contain each name.
+
+    Returns
+    -------
+    dict
+        Name -> Distribution (in the given order).
+    """
+    out: dict[str, Distribution] = {}
+    for text in specs:
+        name, dist = parse_distribution(text)
+        if name in out:
+            raise ConfigError(f"parameter {name!r} is given twice")
+        out[name] = dist
+    if not out:
+        raise ConfigError("give at least one parameter distribution, e.g. mass=normal(20,2)")
+    if loop is not None:
+        _check_names(loop, out)
+    return out
+
+
+def _check_names(loop: ClosedLoop, dists: Mapping[str, Distribution]) -> None:
+    valid = list(loop.parameter_names)
+    for name in dists:
+        if name not in valid:
+            close = difflib.get_close_matches(name, valid, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ConfigError(f"unknown parameter {name!r}{hint} valid: {', '.join(valid)}")
+
+
+_LOOPS: dict[LoopSpec, ClosedLoop] = {}
+_LOOPS_LOCK = threading.Lock()
+
+
+@dataclass(frozen=True)
+class LoopSpec:
+    """A picklable recipe of a closed loop (what a worker process rebuilds).
+
+    Parameters
+    ----------
+    config : Config
+        Robot, kinematic, dynamic and ESO configuration.
+    reference : str
+        ``"line"``, ``"circle"`` or a reference file.
+    controller : str
+        Velocity controller name.
+    disturbance : str
+        ``"none"``, ``"constant"`` or ``"square"``.
+    options : ClosedLoopOptions
+        Torque limit, delay, noise, ...
+    """
+
+    config: Config = field(default_factory=default_config)
+    reference: str = "circle"
+    controller: str = "dme-da"
+    disturbance: str = "constant"
+    options: ClosedLoopOptions = field(default_factory=ClosedLoopOptions)
+
+    def build(self) -> ClosedLoop:
+        """The closed loop (built once per process and spec).
+
+        Returns
+        -------
+        ClosedLoop
+        """
+        with _LOOPS_LOCK:
+            loop = _LOOPS.get(self)
+        if loop is None:
+            loop = closed_loop(self.config, self.reference, self.disturbance, self.controller, self.options)
+            with _LOOPS_LOCK:
+                _LOOPS[self] = loop
+        return loop
+
+
+def sample_parameters(
+    loop: ClosedLoop,
+    distributions: Mapping[str, Distribution],
+    runs: int,
+    sampling: str = "lhs",
+    rng: np.random.Generator | int | None = None,
+) -> np.ndarray:
+    """Parameter matrix ``runs × n_p``: the nominal values with the varied ones sampled.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop (nominal values and names).
+    distributions : mapping
+        Name -> Distribution.
+    runs : int
+        Number of parameter sets.
+    sampling : {"lhs", "sobol", "random"}
+        Design of the uniform samples.
+    rng : Generator or int, optional
+        The study's generator.
+
+    Returns
+    -------
+    ndarray (runs, n_p)
+    """
+    from scipy.stats import qmc
+
+    if sampling not in SAMPLINGS:
+        close = difflib.get_close_matches(str(sampling), SAMPLINGS, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ConfigError(f"unknown sampling {sampling!r}{hint} valid: {', '.join(SAMPLINGS)}")
+    _check_names(loop, distributions)
+    gen = make_rng(rng)
+    d = len(distributions)
+    if sampling == "lhs":
+        u = qmc.LatinHypercube(d, rng=gen).random(runs)
+    elif sampling == "sobol":
+        u = qmc.Sobol(d, scramble=True, rng=gen).random(runs)
+    else:
+        u = gen.random((runs, d))
+    p = np.tile(loop.p0, (runs, 1))
+    for j, (name, dist) in enumerate(distributions.items()):
+        i = loop.parameters.index(name)
+        p[:, i] = dist.values(u[:, j], float(loop.p0[i]))
+    return p
+
+
+@dataclass(frozen=True)
+class WorstCase:
+    """The worst parameter set a search found.
+
+    Attributes
+    ----------
+    metric : str
+        The maximised metric.
+    value : float
+        Its value there (``inf`` when the run diverged).
+    parameters : dict
+        Name -> value of the varied parameters.
+    diverged : bool
+        The worst run diverged.
+    reason : str or None
+        Its divergence message.
+    evaluations : int
+        Simulations used.
+    algorithm : str
+        The optimiser.
+    """
+
+    metric: str
+    value: float
+    parameters: dict[str, float]
+    diverged: bool
+    reason: str | None
+    evaluations: int
+    algorithm: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict.
+
+        Returns
+        -------
+        dict
+        """
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True, eq=False)
+class RobustnessResult:
+    """Outcome of a Monte Carlo study.
+
+    Attributes
+    ----------
+    batch : BatchResult
+        Parameters, metrics and divergence of every run.
+    distributions : dict
+        Name -> Distribution of the varied parameters.
+    sampling : str
+        The design.
+    seed : int or None
+        The study's seed.
+    worst_case : WorstCase or None
+        Result of :func:`worst_case_search`, if run.
+    meta : dict
+        Duration, dt, executor, wall time, runs per second, ...
+    """
+
+    batch: BatchResult
+    distributions: dict[str, Distribution]
+    sampling: str
+    seed: int | None
+    worst_case: WorstCase | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self, metrics: Sequence[str] = METRIC_NAMES) -> dict[str, Any]:
+        """Statistics over the runs that did not diverge, and the diverged runs.
+
+        Parameters
+        ----------
+        metrics : sequence of str
+            Metrics to summarise.
+
+        Returns
+        -------
+        dict
+            ``runs``, ``diverged``, ``diverged_share``, ``metrics`` (name -> mean, p50,
+            p95, max, finite count), ``diverged_runs`` (index, parameters, reason).
+        """
+        b = self.batch
+        ok = ~b.diverged
+        stats = {}
+        for name in metrics:
+            v = b.metric(name)[ok]
+            v = v[np.isfinite(v)]
+            stats[name] = (
+                {"mean": float(v.mean()), "p50": float(np.percentile(v, 50)), "p95": float(np.percentile(v, 95)), "max": float(v.max()), "n": int(v.size)}
+                if v.size
+                else {"mean": None, "p50": None, "p95": None, "max": None, "n": 0}
+            )
+        varied = list(self.distributions)
+        idx = [b.parameter_names.index(n) for n in varied]
+        failed = [
+            {"run": int(i), "parameters": {n: float(b.parameters[i, j]) for n, j in zip(varied, idx)}, "reason": b.reasons[i]}
+            for i in np.flatnonzero(b.diverged)
+        ]
+        n = len(b)
+        return {
+            "runs": n,
+            "diverged": int(b.diverged.sum()),
+            "diverged_share": float(b.diverged.sum() / n) if n else 0.0,
+            "metrics": stats,
+            "diverged_runs": failed,
+            "distributions": {k: str(v) for k, v in self.distributions.items()},
+            "sampling": self.sampling,
+            "seed": self.seed,
+            "worst_case": None if self.worst_case is None else self.worst_case.to_dict(),
+            "meta": dict(self.meta),
+        }
+
+
+# --------------------------------------------------------------------------- execution
+def _batch_task(spec: LoopSpec, params: np.ndarray, seeds: list[int | None], settings: dict[str, Any]) -> BatchResult:
+    """One task of a study (module level: it runs in worker processes and on dask workers)."""
+    loop = spec.build()
+    noisy = loop.options.noise > 0
+    return simulate_batch(
+        loop,
+        params,
+        settings["duration"],
+        settings["dt"],
+        initial_offset=settings["initial_offset"],
+        seeds=list(seeds) if noisy else None,
+        threads=settings["threads"],
+        runs_per_call=settings.get("runs_per_call"),
+    )
+
+
+def _map(executor: str, fn: Any, tasks: list[tuple[Any, ...]], workers: int, scheduler: Any) -> list[Any]:
+    """Evaluate ``fn(*task)`` for each task; results in task order."""
+    if executor == "serial":
+        return [fn(*t) for t in tasks]
+    if executor == "thread":
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            return list(pool.map(lambda t: fn(*t), tasks))
+    if executor == "process":
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(fn, *t) for t in tasks]
+            return [f.result() for f in futures]
+    return _map_dask(fn, tasks, scheduler)
+
+
+def _map_dask(fn: Any, tasks: list[tuple[Any, ...]], scheduler: Any) -> list[Any]:
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover - optional dependency
+        raise ConfigError("--executor dask needs dask.distributed (pip install 'dask[distributed]')") from None
+    if scheduler is None:
+        raise ConfigError("--executor dask needs --scheduler ADDRESS")
+    own = isinstance(scheduler, str)
+    try:
+        client = Client(scheduler, timeout="10s") if own else scheduler
+    except (OSError, TimeoutError) as exc:
+        raise AnalysisError(f"cannot connect to the dask scheduler {scheduler}: {exc}") from None
+    try:
+        futures = [client.submit(fn, *t, pure=False) for t in tasks]
+        return list(client.gather(futures))
+    finally:
+        if own:
+            client.close()
+
+
+def _merge(parts: list[BatchResult]) -> BatchResult:
+    first = parts[0]
+    return BatchResult(
+        parameters=np.vstack([p.parameters for p in parts]),
+        parameter_names=first.parameter_names,
+        metrics={k: np.concatenate([p.metrics[k] for p in parts]) for k in first.metrics},
+        diverged=np.concatenate([p.diverged for p in parts]),
+        reasons=tuple(r for p in parts for r in p.reasons),
+        diverged_at=np.concatenate([p.diverged_at for p in parts]),
+        seeds=tuple(s for p in parts for s in p.seeds),
+        meta=dict(first.meta, runs=sum(len(p) for p in parts)),
+    )
+
+
+def _evaluate(
+    spec: LoopSpec, params: np.ndarray, seeds: list[int | None], settings: dict[str, Any], run: dict[str, Any]
+) -> BatchResult:
+    """All parameter sets, in tasks of ``run["task_runs"]`` runs, through the executor."""
+    size = run["task_runs"]
+    tasks = [
+        (spec, params[a : a + size], seeds[a : a + size], settings) for a in range(0, params.shape[0], size)
+    ]
+    return _merge(_map(run["executor"], _batch_task, tasks, run["workers"], run["scheduler"]))
+
+
+def _check_run_options(executor: str, workers: int | None, task_runs: int) -> tuple[int, int]:
+    if executor not in EXECUTORS:
+        close = difflib.get_close_matches(str(executor), EXECUTORS, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ConfigError(f"unknown executor {executor!r}{hint} valid: {', '.join(EXECUTORS)}")
+    import os
+
+    w = require_int("workers", workers if workers is not None else min(2, os.cpu_count() or 1), 1)
+    return w, require_int("task_runs", task_runs, 1)
+
+
+def robustness_study(
+    spec: LoopSpec,
+    distributions: Mapping[str, Distribution] | Sequence[str],
+    runs: int = 100,
+    duration: float = 30.0,
+    dt: float = 1e-3,
+    sampling: str = "lhs",
+    seed: int | None = 0,
+    executor: str = "serial",
+    workers: int | None = None,
+    scheduler: Any = None,
+    task_runs: int = 32,
+    threads: int = 1,
+    initial_offset: float = 0.0,
+) -> RobustnessResult:
+    """Monte Carlo study of *spec* under the parameter *distributions*.
+
+    Parameters
+    ----------
+    spec : LoopSpec
+        The closed loop.
+    distributions : mapping or sequence of str
+        Name -> Distribution, or ``NAME=KIND(A,B)`` strings.
+    runs : int
+        Number of runs.
+    duration, dt : float
+        Simulated time and fixed step of each run [s].
+    sampling : {"lhs", "sobol", "random"}
+        Design.
+    seed : int, optional
+        Seed of the study (design and noise seeds).
+    executor : {"serial", "thread", "process", "dask"}
+        Where the tasks run.
+    workers : int, optional
+        Threads / processes of the local pools (default 2).
+    scheduler : str or distributed.Client, optional
+        The dask scheduler (``executor="dask"``).
+    task_runs : int
+        Runs per task.
+    threads : int
+        Threads of each task's mapped simulation.
+    initial_offset : float
+        Lateral initial offset of every run [m].
+
+    Returns
+    -------
+    RobustnessResult
+    """
+    loop = spec.build()
+    dists = dict(distributions) if isinstance(distributions, Mapping) else parse_distributions(distributions, loop)
+    _check_names(loop, dists)
+    runs = require_int("runs", runs, 1)
+    check_limit("batch", runs, f"a sweep of {runs} runs")
+    require_positive("duration", duration)
+    w, size = _check_run_options(executor, workers, task_runs)
+    gen = make_rng(seed)
+    params = sample_parameters(loop, dists, runs, sampling, gen)
+    seeds = [int(s) for s in gen.integers(0, 2**32, size=runs)]
+    settings = {"duration": duration, "dt": dt, "initial_offset": initial_offset, "threads": threads}
+    start = time.perf_counter()
+    batch = _evaluate(spec, params, seeds, settings, {"executor": executor, "workers": w, "scheduler": scheduler, "task_runs": size})
+    wall = time.perf_counter() - start
+    meta = {
+        "duration": duration,
+        "dt": dt,
+        "initial_offset": initial_offset,
+        "executor": executor,
+        "workers": w if executor in ("thread", "process") else None,
+        "wall_time_s": wall,
+        "runs_per_second": runs / wall if wall > 0 else None,
+        "controller": spec.controller,
+        "reference": spec.reference,
+        "disturbance": spec.disturbance,
+    }
+    return RobustnessResult(batch, dists, sampling, seed, None, meta)
+
+
+def worst_case_search(
+    spec: LoopSpec,
+    distributions: Mapping[str, Distribution],
+    metric: str = "position_error_max",
+    evaluations: int = 200,
+    duration: float = 30.0,
+    dt: float = 1e-3,
+    algorithm: str = "pso",
+    seed: int | None = 0,
+    threads: int = 1,
+    initial_offset: float = 0.0,
+) -> WorstCase:
+    """Maximise *metric* over the box of the varied parameters (a :mod:`dmeda_ctrl.optim` optimiser).
+
+    Each population is one :func:`~dmeda_ctrl.models.batch.simulate_batch`.  A diverged run
+    counts as worse than any finite value.
+
+    Parameters
+    ----------
+    spec : LoopSpec
+        The closed loop.
+    distributions : mapping
+        Name -> Distribution (their :meth:`Distribution.bounds` form the box).
+    metric : str
+        A name of :data:`~dmeda_ctrl.models.batch.METRIC_NAMES`.
+    evaluations : int
+        Simulation budget.
+    duration, dt : float
+        Simulated time and step [s].
+    algorithm : str
+        Optimiser name (:func:`dmeda_ctrl.optim.optimizer`).
+    seed : int, optional
+        Seed of the optimiser.
+    threads : int
+        Threads of the mapped simulation.
+    initial_offset : float
+        Lateral initial offset [m].
+
+    Returns
+    -------
+    WorstCase
+    """
+    from dmeda_ctrl.optim import minimize
+
+    if metric not in METRIC_NAMES:
+        close = difflib.get_close_matches(metric, METRIC_NAMES, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ConfigError(f"unknown metric {metric!r}{hint} valid: {', '.join(METRIC_NAMES)}")
+    loop = spec.build()
+    _check_names(loop, distributions)
+    names = list(distributions)
+    idx = [loop.parameters.index(n) for n in names]
+    box = np.array([distributions[n].bounds(float(loop.p0[i])) for n, i in zip(names, idx)])
+    penalty = 1e12
+
+    def cost(X: np.ndarray) -> np.ndarray:
+        p = np.tile(loop.p0, (X.shape[0], 1))
+        p[:, idx] = X
+        b = simulate_batch(loop, p, duration, dt, initial_offset=initial_offset, threads=threads)
+        v = np.where(b.diverged, penalty, b.metric(metric))
+        return -np.nan_to_num(v, nan=penalty)
+
+    res = minimize(cost, box[:, 0], box[:, 1], algorithm=algorithm, max_evaluations=require_int("evaluations", evaluations, 1), seed=seed, vectorized=True)
+    best = np.tile(loop.p0, (1, 1))
+    best[0, idx] = res.x_best
+    final = simulate_batch(loop, best, duration, dt, initial_offset=initial_offset, threads=1)
+    diverged = bool(final.diverged[0])
+    value = math.inf if diverged else float(final.metric(metric)[0])
+    params = {n: float(v) for n, v in zip(names, res.x_best)}
+    return WorstCase(metric, value, params, diverged, final.reasons[0], int(res.evaluations) + 1, algorithm)

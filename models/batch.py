@@ -1,0 +1,442 @@
+"""Many runs of one closed loop with different parameters: CasADi ``map`` over threads.
+
+:func:`simulate_batch` integrates N parameter sets of one :class:`~.closed_loop.ClosedLoop`
+(an ``N × n_p`` array, or a sequence of ``{name: value}`` mappings by the loop's
+``parameters`` layout) with the same compiled fixed-step chunk as
+:func:`~.simulate.simulate`, mapped over groups of runs (``Function.map(…, "thread")``) so
+the runs of a group share each call and the cores.  Memory stays bounded: a group holds
+one chunk of samples per run, every run keeps only its streaming metrics
+(:class:`~.run_metrics.MetricsAccumulator`), its divergence monitor and, if asked, a
+decimated trace of a few signals.  The states are bitwise those of single runs (same
+compiled code), the metrics equal :func:`~.simulate.simulate`'s up to summation rounding.
+
+A run that diverges (:mod:`.monitor`) is marked ``diverged`` with its reason and time; its
+metrics are NaN and the other runs go on.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dmeda_ctrl.errors import DivergenceError, ModelError
+from dmeda_ctrl.limits import check_limit
+from dmeda_ctrl.options import require_int
+from dmeda_ctrl.rng import make_rng
+
+from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
+from .fixed_step import FixedStepSimulator, fixed_step_simulator, initial_state
+from .metrics import TrackingMetrics
+from .monitor import DivergenceMonitor, MonitorOptions, divergence_monitor
+from .run_metrics import MetricsAccumulator
+from .simulate import check_run
+
+__all__ = ["BatchResult", "simulate_batch", "parameter_matrix", "METRIC_NAMES"]
+
+#: Scalar metrics kept per run (the :class:`~.metrics.TrackingMetrics` fields that vary).
+METRIC_NAMES = tuple(
+    f for f in TrackingMetrics.__dataclass_fields__ if f not in ("settle_time", "edge_window", "startup_window")
+)
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """Metrics (and optional decimated traces) of N runs.
+
+    Attributes
+    ----------
+    parameters : ndarray (N, n_p)
+        Parameter vector of each run.
+    parameter_names : tuple of str
+        Names of the columns of :attr:`parameters`.
+    metrics : dict
+        Metric name (:data:`METRIC_NAMES`) -> ndarray (N,) (NaN for diverged runs).
+    diverged : ndarray (N,) of bool
+        Runs stopped by the divergence monitor.
+    reasons : tuple
+        The one-line message of each diverged run (None otherwise).
+    diverged_at : ndarray (N,)
+        Time of the divergence [s] (NaN otherwise).
+    seeds : tuple
+        Noise seed of each run (None without noise).
+    trace_times : ndarray or None
+        Times of the decimated traces.
+    traces : dict
+        Signal name -> ndarray (N, len(trace_times)) (empty without traces).
+    meta : dict
+        Duration, dt, runs per call, threads, ...
+    """
+
+    parameters: np.ndarray
+    parameter_names: tuple[str, ...]
+    metrics: dict[str, np.ndarray]
+    diverged: np.ndarray
+    reasons: tuple[str | None, ...]
+    diverged_at: np.ndarray
+    seeds: tuple[int | None, ...]
+    trace_times: np.ndarray | None = None
+    traces: dict[str, np.ndarray] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.parameters.shape[0])
+
+    def metric(self, name: str) -> np.ndarray:
+        """The values of metric *name* over the runs.
+
+        Parameters
+        ----------
+        name : str
+            One of :data:`METRIC_NAMES`.
+
+        Returns
+        -------
+        ndarray (N,)
+        """
+        if name not in self.metrics:
+            import difflib
+
+            close = difflib.get_close_matches(name, list(self.metrics), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ModelError(f"unknown metric {name!r}{hint} valid: {', '.join(self.metrics)}")
+        return self.metrics[name]
+
+    def rows(self) -> list[dict[str, Any]]:
+        """One dict per run: parameters by name, metrics, divergence.
+
+        Returns
+        -------
+        list of dict
+        """
+        out = []
+        for i in range(len(self)):
+            row: dict[str, Any] = {"run": i}
+            row.update(zip(self.parameter_names, (float(v) for v in self.parameters[i])))
+            row.update({k: float(v[i]) for k, v in self.metrics.items()})
+            row.update(diverged=bool(self.diverged[i]), reason=self.reasons[i], seed=self.seeds[i])
+            out.append(row)
+        return out
+
+
+def parameter_matrix(loop: ClosedLoop, parameters: Any) -> np.ndarray:
+    """Parameter sets as an ``N × n_p`` array (rows from mappings by name, or an array).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop (its ``parameters`` layout names the columns).
+    parameters : array_like or sequence of mapping
+        ``N × n_p`` numbers, one ``n_p`` vector, or mappings ``{name: value}`` (the others
+        keep their defaults).
+
+    Returns
+    -------
+    ndarray (N, n_p)
+    """
+    if isinstance(parameters, Mapping):
+        parameters = [parameters]
+    if isinstance(parameters, Sequence) and parameters and isinstance(parameters[0], Mapping):
+        rows = np.array([loop.parameter_vector(dict(m)) for m in parameters], dtype=float)
+    else:
+        rows = np.atleast_2d(np.asarray(parameters, dtype=float))
+    n_p = loop.p0.size
+    if rows.ndim != 2 or rows.shape[1] != n_p or rows.shape[0] < 1:
+        raise ModelError(f"parameters must be N x {n_p} numbers ({', '.join(loop.parameter_names)}), got {rows.shape}")
+    if not np.isfinite(rows).all():
+        bad = int(np.argmax(~np.isfinite(rows).all(axis=1)))
+        raise ModelError(f"parameter set {bad} is not finite")
+    return rows
+
+
+def _seeds(seeds: Any, n: int, noisy: bool) -> list[int | None]:
+    if not noisy:
+        return [None] * n
+    if seeds is None or isinstance(seeds, (int, np.integer)):
+        base = make_rng(None if seeds is None else int(seeds)).integers(0, 2**32, size=n)
+        return [int(s) for s in base]
+    out = [int(s) for s in seeds]
+    if len(out) != n:
+        raise ModelError(f"seeds must give one seed per run ({n}), got {len(out)}")
+    return out
+
+
+@dataclass
+class _Run:
+    """The state of one run of a group."""
+
+    index: int
+    monitor: DivergenceMonitor | None
+    metrics: MetricsAccumulator
+    rng: np.random.Generator | None
+    trace: dict[str, list[np.ndarray]]
+    failed: DivergenceError | None = None
+
+
+def _trace_columns(loop: ClosedLoop, sim: FixedStepSimulator, names: Sequence[str]) -> dict[str, tuple[str, int]]:
+    """Signal name -> (record group, column) for the decimated traces."""
+    out: dict[str, tuple[str, int]] = {}
+    states = loop.states.names[: sim.n_record]
+    for name in names:
+        if name in states:
+            out[name] = ("states", states.index(name))
+        elif name in CLOSED_LOOP_OUTPUTS or name == "position_error":
+            if name == "position_error":
+                out[name] = ("e", -1)
+                continue
+            for group, (lo, hi) in CLOSED_LOOP_OUTPUTS.groups.items():
+                idx = CLOSED_LOOP_OUTPUTS.index(name)
+                if lo <= idx < hi:
+                    out[name] = (group, idx - lo)
+        else:
+            import difflib
+
+            valid = list(states) + list(CLOSED_LOOP_OUTPUTS.names) + ["position_error"]
+            close = difflib.get_close_matches(name, valid, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ModelError(f"unknown trace signal {name!r}{hint}")
+    return out
+
+
+class _Group:
+    """Buffers of one group of runs evaluated by one mapped chunk call."""
+
+    def __init__(self, sim: FixedStepSimulator, size: int, threads: int) -> None:
+        m = sim.steps_per_chunk
+        self.sim, self.size, self.m = sim, size, m
+        self.fun = sim.mapped(size, threads)
+        self.x = np.zeros((size, sim.n_state))
+        self.x_next = np.zeros((size, sim.n_state))
+        self.p = np.zeros((size, self.fun.size1_in(2)))
+        self.noise = np.zeros((size * m, 2))
+        self.rec = {name: np.zeros((size * m, width)) for name, width in sim.groups}
+        self.extremes = np.zeros((3 * size, sim.n_record))
+        self.buf, self.evaluate = self.fun.buffer()
+
+    def call(self, times: np.ndarray) -> None:
+        b = self.buf
+        for i, a in enumerate((self.x, times, self.p, self.noise)):
+            b.set_arg(i, memoryview(a))
+        b.set_res(0, memoryview(self.x_next))
+        for i, r in enumerate(self.rec.values()):
+            b.set_res(i + 1, memoryview(r))
+        b.set_res(len(self.rec) + 1, memoryview(self.extremes))
+        self.evaluate()
+        self.x, self.x_next = self.x_next, self.x
+
+
+def _start_runs(
+    loop: ClosedLoop,
+    sim: FixedStepSimulator,
+    group: _Group,
+    index: Sequence[int],
+    params: np.ndarray,
+    settings: dict[str, Any],
+) -> list[_Run]:
+    """Initial states, monitors and accumulators of the runs *index* of a group."""
+    runs = []
+    x0 = settings["x0"]
+    for g in range(group.size):
+        i = index[min(g, len(index) - 1)]  # a short last group repeats its last run (ignored)
+        p = params[i]
+        group.p[g] = p
+        group.x[g] = initial_state(loop, sim, x0, p)
+        if g >= len(index):
+            continue
+        mon = None
+        if settings["monitor"] is not None:
+            mon = divergence_monitor(loop, settings["duration"], sim.dt, "rk4", x0, p, bool(sim.n_shift), settings["monitor"])
+        seed = settings["seeds"][i]
+        run = _Run(i, mon, MetricsAccumulator(loop.t0, settings["edges"]), None if seed is None else make_rng(seed), {})
+        if mon is not None:
+            head = group.x[g, loop.n_core : loop.n_core + sim.delay_width] if sim.n_shift else None
+            try:
+                mon.start(loop.t0, group.x[g, : sim.n_record], head)
+            except DivergenceError as exc:
+                run.failed = exc
+        runs.append(run)
+    return runs
+
+
+def _consume(run: _Run, g: int, group: _Group, times: np.ndarray, k0: int, settings: dict[str, Any]) -> None:
+    """Feed the new samples of run *g* of the group to its monitor, metrics and trace."""
+    if run.failed is not None:
+        return
+    m, k = group.m, times.size
+    rows = {name: buf[g * m : g * m + k] for name, buf in group.rec.items()}
+    if run.monitor is not None:
+        ext = group.extremes[3 * g : 3 * g + 3] if k == m else None
+        try:
+            run.monitor.check_chunk(times, rows["states"], rows.get("applied"), ext)
+        except DivergenceError as exc:
+            run.failed = exc
+            return
+    run.metrics.add(times, rows["states"], rows["ref"], rows["e"], rows["z2"], rows["xt"], rows["vc"])
+    every = settings["every"]
+    if every:
+        first = (-k0) % every
+        for name, (grp, col) in settings["traces"].items():
+            if col < 0:
+                e = rows["e"][first::every]
+                values = np.sqrt(e[:, 0] ** 2 + e[:, 1] ** 2)
+            else:
+                values = rows[grp][first::every, col].copy()
+            run.trace.setdefault(name, []).append(values)
+
+
+def simulate_batch(
+    loop: ClosedLoop,
+    parameters: Any,
+    duration: float,
+    dt: float = 1e-3,
+    x0: np.ndarray | None = None,
+    initial_offset: float = 0.0,
+    seeds: int | Sequence[int] | None = None,
+    trace_every: int = 0,
+    trace_signals: Sequence[str] = ("x", "y", "position_error"),
+    threads: int | None = None,
+    runs_per_call: int | None = None,
+    monitor: bool | MonitorOptions = True,
+    delay_method: str = "shift",
+) -> BatchResult:
+    """Simulate *loop* once per parameter set (fixed-step RK4, runs mapped over threads).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop (its structure and options are shared by every run).
+    parameters : array_like or sequence of mapping
+        ``N × n_p`` parameter vectors, or mappings ``{name: value}`` (:func:`parameter_matrix`).
+    duration : float
+        Simulated time of each run [s].
+    dt : float
+        Fixed step [s].
+    x0 : ndarray, optional
+        Initial state of every run (default ``loop.x0(initial_offset)``).
+    initial_offset : float
+        Lateral initial offset [m] when *x0* is not given.
+    seeds : int or sequence of int, optional
+        Measurement-noise seeds (only with ``loop.options.noise > 0``): one per run, or
+        one seed from which N run seeds are drawn.
+    trace_every : int
+        Keep every *trace_every*-th sample of *trace_signals* (0: no traces).
+    trace_signals : sequence of str
+        State or output names (or ``"position_error"``) to trace.
+    threads : int, optional
+        Threads of the mapped chunk (default: the CPU count).
+    runs_per_call : int, optional
+        Runs per mapped call (default ``2 × threads``, at most N); memory grows with it.
+    monitor : bool or MonitorOptions
+        Divergence monitor per run (default on).
+    delay_method : {"shift", "pade"}
+        Delay representation.
+
+    Returns
+    -------
+    BatchResult
+    """
+    params = parameter_matrix(loop, parameters)
+    n = params.shape[0]
+    check_limit("batch", n, f"a batch of {n} runs")
+    duration, dt, n_steps = check_run(duration, dt, "rk4", loop.options.delay)
+    threads = require_int("threads", threads if threads is not None else (os.cpu_count() or 1), 1)
+    size = require_int("runs_per_call", runs_per_call if runs_per_call is not None else 2 * threads, 1)
+    every = require_int("trace_every", trace_every, 0)
+    size = min(size, n)
+    if every:
+        check_limit("samples", n * (n_steps // every + 1), f"decimated traces of {n} runs")
+    x0 = loop.x0(initial_offset) if x0 is None else np.asarray(x0, dtype=float).ravel()
+    if x0.size != loop.n_states or not np.isfinite(x0).all():
+        raise ModelError(f"x0 must be {loop.n_states} finite numbers")
+    opts = MonitorOptions() if monitor is True else (monitor or None)
+    sim = fixed_step_simulator(loop, dt, delay_method)
+    settings = {
+        "x0": x0,
+        "duration": n_steps * dt,
+        "monitor": opts,
+        "seeds": _seeds(seeds, n, loop.options.noise > 0),
+        "edges": loop.disturbance.profile.edges_until(loop.t0 + n_steps * dt),
+        "every": every,
+        "traces": _trace_columns(loop, sim, trace_signals) if every else {},
+    }
+    group = _Group(sim, size, threads)
+    finished: list[_Run] = []
+    for start in range(0, n, size):
+        finished += _run_group(loop, sim, group, list(range(start, min(start + size, n))), params, n_steps, settings)
+    return _collect(loop, params, finished, n_steps, dt, settings, {"threads": threads, "runs_per_call": size})
+
+
+def _run_group(
+    loop: ClosedLoop,
+    sim: FixedStepSimulator,
+    group: _Group,
+    index: list[int],
+    params: np.ndarray,
+    n_steps: int,
+    settings: dict[str, Any],
+) -> list[_Run]:
+    runs = _start_runs(loop, sim, group, index, params, settings)
+    m, n_samples = group.m, n_steps + 1
+    level = loop.options.noise
+    for k0 in range(0, n_samples, m):
+        if all(r.failed is not None for r in runs):
+            break
+        valid = max(0, min(m, n_steps - k0))
+        group.noise[:] = 0.0
+        for g, run in enumerate(runs):
+            if run.rng is not None:
+                group.noise[g * m : g * m + valid] = run.rng.uniform(-level, level, size=(valid, 2))
+        times = loop.t0 + sim.dt * np.arange(k0, k0 + m, dtype=float)
+        group.call(times)
+        k1 = min(k0 + m, n_samples)
+        for g, run in enumerate(runs):
+            _consume(run, g, group, times[: k1 - k0], k0, settings)
+    return runs
+
+
+def _collect(
+    loop: ClosedLoop,
+    params: np.ndarray,
+    runs: list[_Run],
+    n_steps: int,
+    dt: float,
+    settings: dict[str, Any],
+    extra: dict[str, Any],
+) -> BatchResult:
+    n = params.shape[0]
+    metrics = {name: np.full(n, math.nan) for name in METRIC_NAMES}
+    diverged = np.zeros(n, dtype=bool)
+    when = np.full(n, math.nan)
+    reasons: list[str | None] = [None] * n
+    every = settings["every"]
+    n_trace = n_steps // every + 1 if every else 0
+    traces = {name: np.full((n, n_trace), math.nan) for name in settings["traces"]}
+    for run in runs:
+        i = run.index
+        if run.failed is not None:
+            diverged[i], when[i], reasons[i] = True, run.failed.t if run.failed.t is not None else math.nan, str(run.failed)
+        else:
+            values = run.metrics.result().to_dict()
+            for name in METRIC_NAMES:
+                v = values.get(name)
+                metrics[name][i] = math.nan if v is None else v
+        for name, parts in run.trace.items():
+            data = np.concatenate(parts)[:n_trace]
+            traces[name][i, : data.size] = data
+    meta = {"duration": n_steps * dt, "dt": dt, "runs": n, "controller": loop.controller.name, **extra}
+    return BatchResult(
+        parameters=params,
+        parameter_names=loop.parameter_names,
+        metrics=metrics,
+        diverged=diverged,
+        reasons=tuple(reasons),
+        diverged_at=when,
+        seeds=tuple(settings["seeds"]),
+        trace_times=loop.t0 + dt * every * np.arange(n_trace) if every else None,
+        traces=traces,
+        meta=meta,
+    )
