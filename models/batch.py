@@ -177,6 +177,14 @@ class _Run:
     failed: DivergenceError | None = None
 
 
+def _group_of(name: str) -> tuple[str, int]:
+    idx = CLOSED_LOOP_OUTPUTS.index(name)
+    for group, (lo, hi) in CLOSED_LOOP_OUTPUTS.groups.items():
+        if lo <= idx < hi:
+            return group, idx - lo
+    raise ModelError(f"output {name!r} has no group")  # pragma: no cover - every signal has one
+
+
 def _trace_columns(loop: ClosedLoop, sim: FixedStepSimulator, names: Sequence[str]) -> dict[str, tuple[str, int]]:
     """Signal name -> (record group, column) for the decimated traces."""
     out: dict[str, tuple[str, int]] = {}
@@ -184,18 +192,15 @@ def _trace_columns(loop: ClosedLoop, sim: FixedStepSimulator, names: Sequence[st
     for name in names:
         if name in states:
             out[name] = ("states", states.index(name))
-        elif name in CLOSED_LOOP_OUTPUTS or name == "position_error":
-            if name == "position_error":
-                out[name] = ("e", -1)
-                continue
-            for group, (lo, hi) in CLOSED_LOOP_OUTPUTS.groups.items():
-                idx = CLOSED_LOOP_OUTPUTS.index(name)
-                if lo <= idx < hi:
-                    out[name] = (group, idx - lo)
+        elif name == "position_error":
+            out[name] = ("e", -1)
+        elif name in CLOSED_LOOP_OUTPUTS.names and _group_of(name)[0] != "dvc":
+            out[name] = _group_of(name)
         else:
             import difflib
 
-            valid = list(states) + list(CLOSED_LOOP_OUTPUTS.names) + ["position_error"]
+            valid = list(states) + [n for n in CLOSED_LOOP_OUTPUTS.names if _group_of(n)[0] != "dvc"]
+            valid.append("position_error")
             close = difflib.get_close_matches(name, valid, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise ModelError(f"unknown trace signal {name!r}{hint}")
@@ -267,7 +272,7 @@ def _consume(run: _Run, g: int, group: _Group, times: np.ndarray, k0: int, setti
     if run.failed is not None:
         return
     m, k = group.m, times.size
-    rows = {name: buf[g * m : g * m + k] for name, buf in group.rec.items()}
+    rows = group.sim.signals({name: buf[g * m : g * m + k] for name, buf in group.rec.items()})
     if run.monitor is not None:
         ext = group.extremes[3 * g : 3 * g + 3] if k == m else None
         try:

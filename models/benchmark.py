@@ -1,25 +1,35 @@
-"""Speed benchmark of the closed-loop simulation (issue: ≥ 1000× real time).
+"""Speed benchmark of the closed-loop simulation, every layer side by side in one run.
 
 :func:`speed_benchmark` runs the paper's DME-DA closed loop on the circle for ``duration``
-seconds at ``dt`` three ways, side by side in one process:
+seconds at ``dt`` and times, in one process:
 
-1. the compiled fixed-step path (:func:`~.simulate.simulate`, RK4 ``mapaccum`` chunks in
-   native code) — integration alone and the whole ``simulate`` call (outputs + metrics);
-   compilation (or cache loading) is timed separately;
-2. ``scipy.integrate.solve_ivp`` (RK45, ``rtol=1e-8``) on an independent NumPy
-   implementation of the same closed-loop equations (:func:`numpy_closed_loop_rhs`);
-3. a plain Python loop calling the CasADi RK4 step Function once per step (in the CasADi
-   VM, and again with the step compiled, to separate interpreter from call overhead).
+1. compilation into a fresh cache, and loading the compiled simulator from disk;
+2. *integration alone*: the bare RK4 state integration (a ``mapaccum`` chunk of the RK4
+   step that records nothing but the states, native code) — the reference of every ratio;
+3. the simulator's recording chunk (states + every output per step, in the compiled graph);
+4. repeated :func:`~.simulate.simulate` with and without the divergence monitor (the
+   simulator is cached: no rebuild), so outputs, metrics and monitor each get their share;
+5. ``dmeda track`` end to end on a long run in a fresh process (start-up included), and
+   the start-up alone (a 0.1 s run);
+6. :func:`~.batch.simulate_batch` throughput with 1 and with 2 threads against single runs;
+7. ``scipy.integrate.solve_ivp`` (RK45, ``rtol=1e-8``) on an independent NumPy
+   implementation of the same equations (:func:`numpy_closed_loop_rhs`) and a plain Python
+   loop over the CasADi step (VM and compiled), as before.
 
-Timings are wall-clock minima over ``repeats`` runs and depend on the machine load.
+Timings are wall-clock minima over ``repeats`` runs (CPU minima beside the main ones) and
+depend on the machine load: on a shared machine compare the ratios, not the absolute values.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import subprocess
+import sys
 import tempfile
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -48,6 +58,20 @@ def numpy_closed_loop_rhs(t: float, s: np.ndarray, c: PaperLoopConstants) -> np.
 
     Written independently of the CasADi model: Kanayama error dynamics
     ``ė_x = ω e_y − v + v_r cos δ``, ``ė_y = −ω e_x + v_r sin δ``, ``δ̇ = ω_r − ω``.
+
+    Parameters
+    ----------
+    t : float
+        Time [s].
+    s : ndarray (9,)
+        State ``(x, y, θ, v, ω, z1_v, z1_ω, z2_v, z2_ω)``.
+    c : PaperLoopConstants
+        The loop's numbers.
+
+    Returns
+    -------
+    ndarray (9,)
+        ``ṡ``.
     """
     x, y, th, v, w, z1v, z1w, z2v, z2w = s
     wr = c.speed / c.radius
@@ -89,10 +113,10 @@ def numpy_closed_loop_rhs(t: float, s: np.ndarray, c: PaperLoopConstants) -> np.
     )
 
 
-def _best(fn, repeats: int) -> tuple[float, Any, float]:
+def _best(fn: Callable[[], Any], repeats: int) -> tuple[float, Any, float]:
     """Minimum wall time, last result and minimum CPU (process) time over *repeats* calls."""
     best, best_cpu, out = math.inf, math.inf, None
-    for _ in range(repeats):
+    for _ in range(max(1, repeats)):
         start, cpu = time.perf_counter(), time.process_time()
         out = fn()
         best = min(best, time.perf_counter() - start)
@@ -100,71 +124,142 @@ def _best(fn, repeats: int) -> tuple[float, Any, float]:
     return best, out, best_cpu
 
 
-def speed_benchmark(
-    duration: float = 60.0, dt: float = 1e-3, quick: bool = False, repeats: int = 5
-) -> dict[str, Any]:
-    """Time the compiled fixed-step closed loop against solve_ivp and a Python step loop.
-
-    Parameters
-    ----------
-    duration : float
-        Simulated time [s] of the compiled run (default 60 s = 60 000 steps at 1 ms).
-    dt : float
-        Fixed step [s].
-    quick : bool
-        Shorter reference runs: solve_ivp over ``min(duration, 10)`` s and the Python
-        loop over 2 000 steps, both scaled to *duration* (marked ``*_extrapolated``).
-    repeats : int
-        Repetitions of the compiled run (the minimum is reported).
-
-    Returns
-    -------
-    dict
-        ``compiled_integration_s``, ``compiled_simulate_s`` (incl. outputs and metrics),
-        ``compile_s`` (code generation + gcc into a fresh cache), ``load_cached_s``, ``realtime_factor``, ``solve_ivp_s``, ``python_loop_s``, the
-        ratios, ``goal_met`` (integration ≤ duration/1000), agreement with solve_ivp, ...
-    """
+def _plain_chunk(loop: Any, dt: float, m: int) -> Any:
+    """The bare RK4 state integration over *m* steps (records only the states), compiled."""
     import casadi as ca
-    from scipy.integrate import solve_ivp
 
-    from dmeda_ctrl.config import Config, ESOGains
-
-    from .closed_loop import closed_loop
     from .compiled import compile_function
-    from .reference import circle_reference
-    from .simulate import _run_fixed, fixed_step_simulator, rk4_step, simulate
+    from .integrators import rk4_step
 
-    config = Config(eso=ESOGains.paper())
-    loop = closed_loop(config, circle_reference(), "constant")
-    n_steps = int(round(duration / dt))
+    step = rk4_step(loop.f_noisy, dt)
+    acc = step.mapaccum("plain_acc", m, [0], [0], {"base": max(2, math.ceil(math.sqrt(m)))})
+    n = loop.n_states
+    xs, ts, ps, ns = ca.MX.sym("x0", n), ca.MX.sym("t", 1, m), ca.MX.sym("p", loop.p0.size), ca.MX.sym("noise", 2, m)
+    xall = acc(xs, ts, ca.repmat(ps, 1, m), ns)
+    return compile_function(ca.Function("plain_chunk", [xs, ts, ps, ns], [xall])).function
+
+
+def _run_plain(chunk: Any, x0: np.ndarray, p: np.ndarray, n_steps: int, dt: float) -> np.ndarray:
+    from .evaluate import call_into
+
+    m = chunk.size2_in(1)
+    n_chunks = -(-n_steps // m)
+    out = np.empty((n_chunks * m + 1, x0.size))
+    out[0] = x0
+    nz = np.zeros((m, 2))
+    for c in range(n_chunks):
+        k0 = c * m
+        call_into(chunk, [out[k0].copy(), dt * np.arange(k0, k0 + m, dtype=float), p, nz], [out[k0 + 1 : k0 + 1 + m]])
+    return out[: n_steps + 1]
+
+
+def _compile_times(loop: Any, dt: float) -> dict[str, float]:
+    from .fixed_step import clear_cache, fixed_step_simulator
+
     with tempfile.TemporaryDirectory(prefix="dmeda_bench_") as fresh:  # time a real compilation
         start = time.perf_counter()
-        sim = fixed_step_simulator(loop, dt, cache_directory=fresh)
+        fixed_step_simulator(loop, dt, cache_directory=fresh)
         compile_s = time.perf_counter() - start
+        clear_cache()
         start = time.perf_counter()
-        sim = fixed_step_simulator(loop, dt, cache_directory=fresh)
-        cached_s = time.perf_counter() - start
+        fixed_step_simulator(loop, dt, cache_directory=fresh)
+        load_s = time.perf_counter() - start
+    clear_cache()
+    return {"compile_s": compile_s, "load_cached_s": load_s}
+
+
+def _simulation_times(loop: Any, duration: float, dt: float, repeats: int) -> dict[str, Any]:
+    """Integration alone, the recording chunk, and repeated simulate with / without monitor."""
+    from .fixed_step import fixed_step_simulator, initial_state, integrate
+    from .simulate import simulate
+
+    sim = fixed_step_simulator(loop, dt)
     x0, p = loop.x0(), loop.p0
-    integ_s, states, integ_cpu = _best(lambda: _run_fixed(loop, sim, x0, p, n_steps, None), repeats)
-    simulate_s, _, simulate_cpu = _best(
-        lambda: simulate(loop, duration, dt=dt, simulator=sim), max(1, repeats // 2)
-    )
+    n_steps = int(round(duration / dt))
+    plain = _plain_chunk(loop, dt, sim.steps_per_chunk)
+    integ_s, states, integ_cpu = _best(lambda: _run_plain(plain, x0, p, n_steps, dt), repeats)
+    start = initial_state(loop, sim, x0, p)
+    rec_s, _, rec_cpu = _best(lambda: integrate(sim, start, p, n_steps + 1, loop.t0), repeats)
+    nomon_s, _, nomon_cpu = _best(lambda: simulate(loop, duration, dt=dt, monitor=False), repeats)
+    sim_s, res, sim_cpu = _best(lambda: simulate(loop, duration, dt=dt), repeats)
+    mon = res.meta["monitor"]
+    return {
+        "states": states,
+        "integration_s": integ_s,
+        "integration_cpu_s": integ_cpu,
+        "recording_chunk_s": rec_s,
+        "recording_chunk_cpu_s": rec_cpu,
+        "simulate_s": sim_s,
+        "simulate_cpu_s": sim_cpu,
+        "simulate_no_monitor_s": nomon_s,
+        "simulate_no_monitor_cpu_s": nomon_cpu,
+        "monitor_s": mon["seconds"],
+        "monitor_probes": mon["probes"],
+        "simulate_over_integration": sim_cpu / integ_cpu,
+        "outputs_and_metrics_share": (nomon_cpu - integ_cpu) / integ_cpu,
+        "outputs_share": (rec_cpu - integ_cpu) / integ_cpu,
+        "metrics_share": (nomon_cpu - rec_cpu) / integ_cpu,
+        "monitor_share": (sim_cpu - nomon_cpu) / integ_cpu,
+        "monitor_share_measured_inside": mon["seconds"] / integ_s,
+        "realtime_factor_integration": duration / integ_s,
+        "realtime_factor_simulate": duration / sim_s,
+    }
 
+
+def _track_times(duration: float) -> dict[str, Any]:
+    """``dmeda track`` in fresh processes: the long run and the start-up alone (0.1 s)."""
+    out: dict[str, Any] = {"track_duration_s": duration}
+    for key, length in (("track", duration), ("track_startup", 0.1)):
+        cmd = [sys.executable, "-m", "dmeda_ctrl", "track", "--duration", f"{length:g}", "--json"]
+        start = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        wall = time.perf_counter() - start
+        if proc.returncode != 0:
+            out[f"{key}_error"] = proc.stderr.strip().splitlines()[-1:] or ["failed"]
+            continue
+        out[f"{key}_wall_s"] = wall
+        out[f"{key}_inside_s"] = json.loads(proc.stdout)["wall_time_s"]
+    if "track_wall_s" in out:
+        out["track_realtime_factor"] = duration / out["track_wall_s"]
+        out["track_goal_met"] = bool(out["track_realtime_factor"] >= 2000.0)
+    return out
+
+
+def _batch_times(loop: Any, duration: float, dt: float, runs: int, single_s: float) -> dict[str, Any]:
+    """simulate_batch runs per second with 1 and 2 threads against single simulate calls."""
+    from .batch import simulate_batch
+
+    p = np.tile(loop.p0, (runs, 1))
+    p[:, loop.parameters.index("mass")] *= np.linspace(0.9, 1.1, runs)
+    out: dict[str, Any] = {"batch_runs": runs, "single_runs_per_s": 1.0 / single_s}
+    for threads in (1, 2):
+        wall, _, _ = _best(lambda: simulate_batch(loop, p, duration, dt, threads=threads), 2)
+        out[f"batch_{threads}_thread_runs_per_s"] = runs / wall
+        out[f"batch_{threads}_thread_runs_per_s_per_core"] = runs / wall / threads
+    out["batch_2_threads_over_single"] = out["batch_2_thread_runs_per_s"] * single_s
+    out["batch_goal_met"] = bool(out["batch_2_threads_over_single"] >= 1.6)
+    return out
+
+
+def _references(loop: Any, config: Any, duration: float, dt: float, quick: bool, states: np.ndarray, integ_s: float) -> dict[str, Any]:
+    """solve_ivp on the NumPy model and a Python loop over the CasADi step (as before)."""
+    from scipy.integrate import solve_ivp
+
+    from .compiled import compile_function
+    from .integrators import rk4_step
+
+    x0, p = loop.x0(), loop.p0
+    n_steps = int(round(duration / dt))
     ivp_T = min(duration, 10.0) if quick else duration
-    consts = PaperLoopConstants(config)
     start = time.perf_counter()
-    sol = solve_ivp(
-        numpy_closed_loop_rhs, (0.0, ivp_T), x0, method="RK45", rtol=1e-8, atol=1e-10, args=(consts,)
-    )
+    sol = solve_ivp(numpy_closed_loop_rhs, (0.0, ivp_T), x0, method="RK45", rtol=1e-8, atol=1e-10, args=(PaperLoopConstants(config),))
     ivp_s = (time.perf_counter() - start) * duration / ivp_T
-    k_ivp = int(round(ivp_T / dt))
-    agreement = float(np.max(np.abs(sol.y[:, -1] - states[k_ivp])))
-
+    agreement = float(np.max(np.abs(sol.y[:, -1] - states[int(round(ivp_T / dt))])))
     step = rk4_step(loop.f_noisy, dt)
     py_steps = min(n_steps, 2000) if quick else n_steps
     zero = np.zeros(2)
 
-    def python_loop():
+    def python_loop() -> np.ndarray:
         x = x0
         for k in range(py_steps):
             x = step(x, k * dt, p, zero)
@@ -173,38 +268,82 @@ def speed_benchmark(
     start = time.perf_counter()
     x_py = python_loop()
     py_s = (time.perf_counter() - start) * n_steps / py_steps
-    py_agreement = float(np.max(np.abs(x_py - states[py_steps])))
     step = compile_function(step).function  # same loop, native step: isolates Python overhead
     start = time.perf_counter()
     python_loop()
-    py_native_s = (time.perf_counter() - start) * n_steps / py_steps
-
     return {
-        "duration_s": duration,
-        "dt": dt,
-        "steps": n_steps,
-        "cores": os.cpu_count(),
-        "compiled": sim.compiled,
-        "compile_s": compile_s,
-        "load_cached_s": cached_s,
-        "compiled_integration_s": integ_s,
-        "compiled_simulate_s": simulate_s,
-        "compiled_integration_cpu_s": integ_cpu,
-        "compiled_simulate_cpu_s": simulate_cpu,
-        "realtime_factor": duration / integ_s,
-        "goal_s": duration / 1000.0,
-        "goal_met": bool(integ_s <= duration / 1000.0),
         "solve_ivp_s": ivp_s,
         "solve_ivp_extrapolated": ivp_T < duration,
         "solve_ivp_nfev": int(sol.nfev),
         "solve_ivp_vs_rk4_max_state_diff": agreement,
         "python_loop_s": py_s,
         "python_loop_extrapolated": py_steps < n_steps,
-        "python_loop_vs_chunk_max_state_diff": py_agreement,
-        "python_loop_compiled_step_s": py_native_s,
+        "python_loop_vs_chunk_max_state_diff": float(np.max(np.abs(x_py - states[py_steps]))),
+        "python_loop_compiled_step_s": (time.perf_counter() - start) * n_steps / py_steps,
         "speedup_vs_solve_ivp": ivp_s / integ_s,
         "speedup_vs_python_loop": py_s / integ_s,
-        "casadi_version": ca.__version__,
-        "note": "wall-clock minima on a shared machine; re-run with "
-        "python -c 'from dmeda_ctrl.models.benchmark import speed_benchmark as b; print(b())'",
     }
+
+
+def speed_benchmark(
+    duration: float = 60.0,
+    dt: float = 1e-3,
+    quick: bool = False,
+    repeats: int = 5,
+    track_duration: float = 600.0,
+    batch_runs: int = 16,
+) -> dict[str, Any]:
+    """Time every layer of the closed-loop simulation side by side (module docstring).
+
+    Parameters
+    ----------
+    duration : float
+        Simulated time [s] of the compiled runs (default 60 s = 60 000 steps at 1 ms).
+    dt : float
+        Fixed step [s].
+    quick : bool
+        Shorter reference runs (solve_ivp over ``min(duration, 10)`` s, the Python loop over
+        2 000 steps, scaled; ``*_extrapolated``), a 60 s ``dmeda track`` and 4 batch runs.
+    repeats : int
+        Repetitions of the compiled runs (minima reported).
+    track_duration : float
+        Simulated time of the ``dmeda track`` end-to-end run [s] (0: skip).
+    batch_runs : int
+        Runs of the batch-throughput measurement (0: skip).
+
+    Returns
+    -------
+    dict
+        Every time [s], the real-time factors, the shares of outputs, metrics and monitor
+        relative to the integration alone, batch throughput, the goals met, ...
+    """
+    import casadi as ca
+
+    from dmeda_ctrl.config import Config, ESOGains
+
+    from .closed_loop import closed_loop
+    from .reference import circle_reference
+
+    config = Config(eso=ESOGains.paper())
+    loop = closed_loop(config, circle_reference(), "constant")
+    out: dict[str, Any] = {"duration_s": duration, "dt": dt, "steps": int(round(duration / dt)), "cores": os.cpu_count()}
+    out.update(_compile_times(loop, dt))
+    sim = _simulation_times(loop, duration, dt, repeats)
+    states = sim.pop("states")
+    out.update(sim)
+    out["goals"] = {
+        "repeated_simulate_le_1.3x_integration": bool(sim["simulate_over_integration"] <= 1.3),
+        "outputs_and_metrics_le_30pct": bool(sim["outputs_and_metrics_share"] <= 0.30),
+        "monitor_le_5pct": bool(sim["monitor_share"] <= 0.05),
+    }
+    if track_duration > 0:
+        out.update(_track_times(60.0 if quick else track_duration))
+    if batch_runs > 0:
+        out.update(_batch_times(loop, duration, dt, 4 if quick else batch_runs, sim["simulate_s"]))
+    out.update(_references(loop, config, duration, dt, quick, states, sim["integration_s"]))
+    out["casadi_version"] = ca.__version__
+    out["note"] = (
+        "wall-clock minima (and CPU minima) on a possibly shared machine; shares are CPU-time ratios to the "
+        "integration alone; re-run with dmeda bench speed"
+    )
+    return out

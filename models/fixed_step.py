@@ -6,10 +6,13 @@ Chunk
     code.  Each step also *records* sample k: the state ``x_k`` (with a shift-register
     delay: the core states, and the delayed value applied during step k) and every
     closed-loop output at ``(x_k, t_k)``, one record output per group of
-    :data:`~.closed_loop.CLOSED_LOOP_OUTPUTS`.  The outputs share their subexpressions with
-    the step's first RK4 stage (same point), so the whole result of a run comes out of the
-    compiled code and nothing is re-evaluated afterwards.  Row k of each record is sample k;
-    each group is its own contiguous array.
+    :data:`~.closed_loop.CLOSED_LOOP_OUTPUTS` — except the groups that are copies of
+    recorded values (the ESO estimate ``z2`` is a state; the applied torque equals the
+    commanded one, or the shift register's applied value) or that no result uses (``dvc``);
+    :meth:`FixedStepSimulator.signals` adds those as views.  The outputs share their
+    subexpressions with the step's first RK4 stage (same point), so the whole result of a
+    run comes out of the compiled code and nothing is re-evaluated afterwards.  Row k of
+    each record is sample k; each group is its own contiguous array.
 Caches
     :func:`fixed_step_simulator` returns the same :class:`FixedStepSimulator` for the same
     closed loop (by identity, or by content: a digest of its serialised Functions), step,
@@ -42,6 +45,7 @@ import numpy as np
 from dmeda_ctrl.errors import ModelError
 
 from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
+from .eso import ESO_STATES
 from .compiled import compile_cached
 from .integrators import rk4_expr, rk4_step
 
@@ -142,6 +146,12 @@ class FixedStepSimulator:
         Time to build or load the chunk.
     key : str
         The content key of the simulator (closed loop digest, step, chunking, delay).
+    outputs : tuple of str
+        The output groups recorded by the chunk.
+    z2_columns : slice
+        Columns of the ESO estimate z2 among the recorded states.
+    tau_applied : str
+        Record group that holds the applied torque (``"tau_applied"`` when recorded).
     """
 
     chunk: ca.Function
@@ -153,6 +163,9 @@ class FixedStepSimulator:
     compiled: bool
     compile_seconds: float
     key: str
+    outputs: tuple[str, ...]
+    z2_columns: slice
+    tau_applied: str
     _make_step: Callable[[], ca.Function] = field(repr=False)
     _mapped: dict[tuple[int, int], ca.Function] = field(default_factory=dict, repr=False)
 
@@ -166,7 +179,27 @@ class FixedStepSimulator:
         """Record groups in chunk-output order: ``states``, ``applied`` (shift register only),
         then every group of :data:`~.closed_loop.CLOSED_LOOP_OUTPUTS`, with their sizes."""
         head = [("states", self.n_record)] + ([("applied", self.delay_width)] if self.delay_width else [])
-        return tuple(head + [(g, hi - lo) for g, (lo, hi) in CLOSED_LOOP_OUTPUTS.groups.items()])
+        sizes = {g: hi - lo for g, (lo, hi) in CLOSED_LOOP_OUTPUTS.groups.items()}
+        return tuple(head + [(g, sizes[g]) for g in self.outputs])
+
+    def signals(self, record: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """*record* plus the groups not recorded, as views (``z2``, ``tau_applied``).
+
+        Parameters
+        ----------
+        record : dict
+            Group -> rows, as from :func:`integrate`.
+
+        Returns
+        -------
+        dict
+            Every group of :data:`~.closed_loop.CLOSED_LOOP_OUTPUTS` except ``dvc``, plus
+            ``states`` (and ``applied``).
+        """
+        out = dict(record)
+        out["z2"] = record["states"][:, self.z2_columns]
+        out["tau_applied"] = record[self.tau_applied]
+        return out
 
     @cached_property
     def step(self) -> ca.Function:
@@ -205,7 +238,7 @@ def _record_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
     if n_shift == 0:
         x = ca.SX.sym("x", loop.n_states)
         x_next = rk4_expr(lambda xx, tt: loop.f_noisy(xx, tt, p, noise), x, t, dt)
-        record = [x, *loop.outputs(x, t, p, noise)]
+        groups = dict(zip(CLOSED_LOOP_OUTPUTS.groups, loop.outputs(x, t, p, noise)))
     else:
         n, w = loop.n_core, loop.delay_width
         x = ca.SX.sym("x", n + w * n_shift)
@@ -214,11 +247,31 @@ def _record_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
         _, fresh = loop.core(xk, t, p, noise, applied)
         xk_next = rk4_expr(lambda xx, tt: loop.core(xx, tt, p, noise, applied)[0], xk, t, dt)
         x_next = ca.vertcat(xk_next, buf[w:], fresh)
-        record = [xk, applied, *loop.core_outputs(xk, t, p, noise, applied)]
-    names = ["states"] + (["applied"] if n_shift else []) + list(CLOSED_LOOP_OUTPUTS.groups)
+        groups = dict(zip(CLOSED_LOOP_OUTPUTS.groups, loop.core_outputs(xk, t, p, noise, applied)))
+    names = ["states"] + (["applied"] if n_shift else []) + list(_recorded_outputs(loop, n_shift))
+    values = {"states": xk if n_shift else x, "applied": buf[0 : loop.delay_width] if n_shift else None, **groups}
     return ca.Function(
-        "rk4_record_step", [x, t, p, noise], [x_next, *record], ["x", "t", "p", "noise"], ["x_next", *names], {"cse": True}
+        "rk4_record_step",
+        [x, t, p, noise],
+        [x_next, *(values[nm] for nm in names)],
+        ["x", "t", "p", "noise"],
+        ["x_next", *names],
+        {"cse": True},
     )
+
+
+def _applied_torque_source(loop: ClosedLoop, n_shift: int) -> str:
+    """Which record holds the applied torque: a copy of the command, the register, or its own."""
+    if loop.options.delay == 0:
+        return "tau"
+    if n_shift:
+        return "applied" if loop.options.delay_signal == "torque" else "tau"
+    return "tau_applied"  # Padé: the delayed torque differs from the command
+
+
+def _recorded_outputs(loop: ClosedLoop, n_shift: int) -> tuple[str, ...]:
+    skip = {"z2", "dvc"} | ({"tau_applied"} if _applied_torque_source(loop, n_shift) != "tau_applied" else set())
+    return tuple(g for g in CLOSED_LOOP_OUTPUTS.groups if g not in skip)
 
 
 def _build_chunk(loop: ClosedLoop, dt: float, n_shift: int, m: int) -> ca.Function:
@@ -335,6 +388,9 @@ def fixed_step_simulator(
         compiled=compiled,
         compile_seconds=seconds,
         key=hashlib.sha256(recipe.encode()).hexdigest()[:16],
+        outputs=_recorded_outputs(loop, n_shift),
+        z2_columns=_z2_columns(loop),
+        tau_applied=_applied_torque_source(loop, n_shift),
         _make_step=_single_step(loop, dt, n_shift),
     )
     with _LOCK:
@@ -342,6 +398,13 @@ def fixed_step_simulator(
         while len(_SIMULATORS) > _CACHE_SIZE:
             _SIMULATORS.popitem(last=False)
     return sim
+
+
+def _z2_columns(loop: ClosedLoop) -> slice:
+    cols = [loop.states.index(name) for name in ESO_STATES.group("z2").names]
+    if cols != list(range(cols[0], cols[-1] + 1)):  # pragma: no cover - the layout keeps groups together
+        raise ModelError("the ESO estimate z2 is not contiguous in the closed-loop state")
+    return slice(cols[0], cols[-1] + 1)
 
 
 def clear_cache() -> None:
@@ -414,7 +477,8 @@ def integrate(
     Returns
     -------
     dict
-        Group (:attr:`FixedStepSimulator.groups`) -> array (n_samples, size); row k = sample k.
+        Every signal group (:meth:`FixedStepSimulator.signals`) -> array (n_samples, size);
+        row k = sample k.
     """
     m, dt = sim.steps_per_chunk, sim.dt
     n_chunks = -(-n_samples // m)
@@ -447,4 +511,4 @@ def integrate(
         if on_chunk is not None:
             k1 = min(k0 + m, n_samples)
             on_chunk(times[k0:k1], {name: b[k0:k1] for name, b in rec.items()}, extremes if k1 == k0 + m else None)
-    return {name: b[:n_samples] for name, b in rec.items()}
+    return sim.signals({name: b[:n_samples] for name, b in rec.items()})

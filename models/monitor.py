@@ -28,8 +28,8 @@ fixed-step stability (RK4 only)
     the last check, the Jacobian ``J = ∂ẋ/∂x`` is evaluated and every eigenvalue λ must keep
     ``dt·λ`` inside the RK4 stability region where the exact flow is stable:
     ``|R(dt·λ)| ≤ 1`` or ``≤ 1.05·e^{dt·Re λ}``, ``R(z) = 1 + z + z²/2 + z³/6 + z⁴/24``;
-    reported with the spectral radius ``dt·ρ(J)``.  When ``dt·‖J‖∞ ≤ 1`` no eigenvalue is
-    computed: then ``|dt·λ| ≤ 1`` for all of them and ``|R − e^z| ≤ 0.01`` there.
+    reported with the spectral radius ``dt·ρ(J)``.  When ``dt·min(‖J‖∞, ‖J²‖∞^½) ≤ 1`` no
+    eigenvalue is computed: then ``|dt·λ| ≤ 1`` for all of them and ``|R − e^z| ≤ 0.01`` there.
 step doubling (RK4 only)
     at the same samples, the step of dt against two steps of dt/2 (inputs held): the
     Richardson estimate of the step's local error ``16/15·|x_dt − x_dt/2,dt/2|``, relative to
@@ -303,6 +303,9 @@ class DivergenceMonitor:
         self._scale = np.asarray(bounds.scale, dtype=float)
         self._watch = np.concatenate([self.others, np.asarray(self.velocity, dtype=int)])
         self._others = [int(i) for i in self.others]
+        self._watch_list = [int(i) for i in self._watch]
+        self._scale_list = self._scale.tolist()
+        self._ref_list: list[float] = []
         self._vel = list(self.velocity)
         self._spreads: deque[float] = deque(maxlen=self.options.growth_windows + 1)
         self._window: tuple[float, list[float], list[float]] | None = None
@@ -513,10 +516,12 @@ class DivergenceMonitor:
     def _far(self, row: np.ndarray) -> bool:
         if self._last_probe is None:
             return True
-        idx = self._watch
-        ref = self._last_probe[idx]
-        rel = np.abs(row[idx] - ref) / np.maximum(self._scale[idx], np.abs(ref))
-        return bool(rel.max() > self.options.far)
+        x, ref, scale, far = row.tolist(), self._ref_list, self._scale_list, self.options.far
+        for i in self._watch_list:
+            r = ref[i]
+            if abs(x[i] - r) > far * max(scale[i], abs(r)):
+                return True
+        return False
 
     def _check_probe(self, t: float, row: np.ndarray, applied: np.ndarray | None) -> None:
         if self._probe is None or self.dt is None:
@@ -529,9 +534,12 @@ class DivergenceMonitor:
         jac, diff = pr()
         self.probes += 1
         self._last_probe = np.array(row[: self.n], dtype=float)
+        self._ref_list = self._last_probe.tolist()
         n = self.n
         jm = jac.reshape(n, n, order="F")
-        bound = float(np.abs(jm).sum(axis=1).max())  # ρ(J) ≤ ‖J‖∞ (NaN if not finite)
+        bound = float(np.abs(jm).sum(axis=1).max())  # ρ(J) ≤ ‖J‖∞ and ρ(J) ≤ ‖J²‖∞^½ (NaN if not finite)
+        if math.isfinite(bound) and self.dt * bound > 1.0:
+            bound = min(bound, math.sqrt(float(np.abs(jm @ jm).sum(axis=1).max())))
         if self.dt * bound <= 1.0:
             # |z| ≤ 1: |R(z) − e^z| ≤ 0.01 ≤ 0.05·e^{Re z}: inside the accepted region, no eigenproblem
             eig, rho = np.zeros(0, dtype=complex), bound

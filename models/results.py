@@ -117,7 +117,17 @@ class SimulationResult:
         return np.hypot(self.states[:, 0] - self.refs[:, 0], self.states[:, 1] - self.refs[:, 1])
 
     def to_dict(self, series: bool = False) -> dict[str, Any]:
-        """Metrics and metadata (plus the time series with ``series=True``)."""
+        """Metrics and metadata (plus the time series with ``series=True``).
+
+        Parameters
+        ----------
+        series : bool
+            Include every column (:meth:`columns`).
+
+        Returns
+        -------
+        dict
+        """
         out = dict(self.metrics.to_dict())
         out["meta"] = dict(self.meta)
         if series:
@@ -141,7 +151,19 @@ class SimulationResult:
         return cols
 
     def save_csv(self, path: str | Path, every: int = 1) -> Path:
-        """Write the time series as CSV (header row; every *every*-th sample), atomically."""
+        """Write the time series as CSV (header row; every *every*-th sample), atomically.
+
+        Parameters
+        ----------
+        path : path-like
+            CSV file.
+        every : int
+            Keep every *every*-th sample.
+
+        Returns
+        -------
+        Path
+        """
         every = max(1, int(every))
         cols = self.columns()
         data = np.column_stack(list(cols.values()))[::every]
@@ -149,10 +171,17 @@ class SimulationResult:
             np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
         return Path(path)
 
-    def plot(self, path: str | Path | None = None):
+    def plot(self, path: str | Path | None = None) -> Any:
         """Tracking figure (XY path, position error, v/ω vs commands, z2 vs x_t).
 
-        Saved to *path* when given (atomically); returns the matplotlib Figure.
+        Parameters
+        ----------
+        path : path-like, optional
+            Save the figure there (atomically; format from the suffix).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
         """
         from .plots import save_figure, tracking_figure  # matplotlib loads only when a figure is drawn
 

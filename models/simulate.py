@@ -152,11 +152,14 @@ def _meta(loop: ClosedLoop, method: str, dt: float, duration: float, seed: Any) 
     return meta
 
 
+_DEFAULT_MONITOR = MonitorOptions()
+
+
 def _monitor_options(monitor: bool | MonitorOptions) -> MonitorOptions | None:
     if isinstance(monitor, MonitorOptions):
         return monitor
     if monitor is True:
-        return MonitorOptions()
+        return _DEFAULT_MONITOR
     if monitor is False:
         return None
     raise ModelError(f"monitor must be True, False or MonitorOptions, got {monitor!r}")
