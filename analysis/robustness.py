@@ -57,6 +57,7 @@ __all__ = [
     "WorstCase",
     "robustness_study",
     "worst_case_search",
+    "sweep_benchmark",
 ]
 
 #: Distribution kinds and their arguments.
@@ -165,11 +166,15 @@ def parse_distribution(text: str) -> tuple[str, Distribution]:
     """
     match = _SPEC.match(str(text))
     if match is None:
-        raise ConfigError(f"parameter distribution must look like NAME=KIND(A,B), e.g. mass=normal(20,2); got {text!r}")
+        raise ConfigError(
+            f"parameter distribution must look like NAME=KIND(A,B), e.g. mass=normal(20,2); got {text!r}"
+        )
     name, kind, args = match.groups()
     parts = [a.strip() for a in args.split(",")]
     if kind in DISTRIBUTIONS and len(parts) != 2:
-        raise ConfigError(f"{kind} takes 2 arguments ({', '.join(DISTRIBUTIONS[kind])}), got {args!r} in {text!r}")
+        raise ConfigError(
+            f"{kind} takes 2 arguments ({', '.join(DISTRIBUTIONS[kind])}), got {args!r} in {text!r}"
+        )
     try:
         a, b = (float(p) for p in parts[:2]) if len(parts) >= 2 else (math.nan, math.nan)
     except ValueError:
@@ -394,14 +399,24 @@ class RobustnessResult:
             v = b.metric(name)[ok]
             v = v[np.isfinite(v)]
             stats[name] = (
-                {"mean": float(v.mean()), "p50": float(np.percentile(v, 50)), "p95": float(np.percentile(v, 95)), "max": float(v.max()), "n": int(v.size)}
+                {
+                    "mean": float(v.mean()),
+                    "p50": float(np.percentile(v, 50)),
+                    "p95": float(np.percentile(v, 95)),
+                    "max": float(v.max()),
+                    "n": int(v.size),
+                }
                 if v.size
                 else {"mean": None, "p50": None, "p95": None, "max": None, "n": 0}
             )
         varied = list(self.distributions)
         idx = [b.parameter_names.index(n) for n in varied]
         failed = [
-            {"run": int(i), "parameters": {n: float(b.parameters[i, j]) for n, j in zip(varied, idx)}, "reason": b.reasons[i]}
+            {
+                "run": int(i),
+                "parameters": {n: float(b.parameters[i, j]) for n, j in zip(varied, idx)},
+                "reason": b.reasons[i],
+            }
             for i in np.flatnonzero(b.diverged)
         ]
         n = len(b)
@@ -420,7 +435,9 @@ class RobustnessResult:
 
 
 # --------------------------------------------------------------------------- execution
-def _batch_task(spec: LoopSpec, params: np.ndarray, seeds: list[int | None], settings: dict[str, Any]) -> BatchResult:
+def _batch_task(
+    spec: LoopSpec, params: np.ndarray, seeds: list[int | None], settings: dict[str, Any]
+) -> BatchResult:
     """One task of a study (module level: it runs in worker processes and on dask workers)."""
     loop = spec.build()
     noisy = loop.options.noise > 0
@@ -454,7 +471,9 @@ def _map_dask(fn: Any, tasks: list[tuple[Any, ...]], scheduler: Any) -> list[Any
     try:
         from distributed import Client
     except ImportError:  # pragma: no cover - optional dependency
-        raise ConfigError("--executor dask needs dask.distributed (pip install 'dask[distributed]')") from None
+        raise ConfigError(
+            "--executor dask needs dask.distributed (pip install 'dask[distributed]')"
+        ) from None
     if scheduler is None:
         raise ConfigError("--executor dask needs --scheduler ADDRESS")
     own = isinstance(scheduler, str)
@@ -555,7 +574,11 @@ def robustness_study(
     RobustnessResult
     """
     loop = spec.build()
-    dists = dict(distributions) if isinstance(distributions, Mapping) else parse_distributions(distributions, loop)
+    dists = (
+        dict(distributions)
+        if isinstance(distributions, Mapping)
+        else parse_distributions(distributions, loop)
+    )
     _check_names(loop, dists)
     runs = require_int("runs", runs, 1)
     check_limit("batch", runs, f"a sweep of {runs} runs")
@@ -566,7 +589,13 @@ def robustness_study(
     seeds = [int(s) for s in gen.integers(0, 2**32, size=runs)]
     settings = {"duration": duration, "dt": dt, "initial_offset": initial_offset, "threads": threads}
     start = time.perf_counter()
-    batch = _evaluate(spec, params, seeds, settings, {"executor": executor, "workers": w, "scheduler": scheduler, "task_runs": size})
+    batch = _evaluate(
+        spec,
+        params,
+        seeds,
+        settings,
+        {"executor": executor, "workers": w, "scheduler": scheduler, "task_runs": size},
+    )
     wall = time.perf_counter() - start
     meta = {
         "duration": duration,
@@ -645,7 +674,15 @@ def worst_case_search(
         v = np.where(b.diverged, penalty, b.metric(metric))
         return -np.nan_to_num(v, nan=penalty)
 
-    res = minimize(cost, box[:, 0], box[:, 1], algorithm=algorithm, max_evaluations=require_int("evaluations", evaluations, 1), seed=seed, vectorized=True)
+    res = minimize(
+        cost,
+        box[:, 0],
+        box[:, 1],
+        algorithm=algorithm,
+        max_evaluations=require_int("evaluations", evaluations, 1),
+        seed=seed,
+        vectorized=True,
+    )
     best = np.tile(loop.p0, (1, 1))
     best[0, idx] = res.x_best
     final = simulate_batch(loop, best, duration, dt, initial_offset=initial_offset, threads=1)
@@ -653,3 +690,47 @@ def worst_case_search(
     value = math.inf if diverged else float(final.metric(metric)[0])
     params = {n: float(v) for n, v in zip(names, res.x_best)}
     return WorstCase(metric, value, params, diverged, final.reasons[0], int(res.evaluations) + 1, algorithm)
+
+
+def sweep_benchmark(
+    runs: int = 32, duration: float = 60.0, dt: float = 1e-3, executor: str = "serial", threads: int = 2
+) -> dict[str, Any]:
+    """Runs per second of a robustness study (the ``dmeda bench speed`` entry).
+
+    Three varied parameters (mass, yaw friction, ε_d along x), Latin hypercube, paper
+    configuration on the circle.
+
+    Parameters
+    ----------
+    runs : int
+        Runs of the study.
+    duration, dt : float
+        Simulated time and step of each run [s].
+    executor : str
+        Executor (:data:`EXECUTORS`; ``dask`` needs a scheduler and is not used here).
+    threads : int
+        Threads of each task's mapped simulation.
+
+    Returns
+    -------
+    dict
+        ``sweep_runs``, ``sweep_wall_s``, ``sweep_runs_per_s``, ``sweep_diverged``.
+    """
+    spec = LoopSpec()
+    dists = parse_distributions(
+        ["mass=normal(20,2)", "friction_theta=uniform(1.5,2.5)", "disturbance_x=scale(0.8,1.2)"]
+    )
+    spec.build()  # the build (and the simulator's compilation) is not part of the rate
+    robustness_study(spec, dists, 2, duration, dt, executor=executor, threads=threads)
+    res = robustness_study(
+        spec, dists, runs, duration, dt, executor=executor, threads=threads, task_runs=max(1, runs // 2)
+    )
+    return {
+        "sweep_runs": runs,
+        "sweep_duration_s": duration,
+        "sweep_wall_s": res.meta["wall_time_s"],
+        "sweep_runs_per_s": res.meta["runs_per_second"],
+        "sweep_diverged": int(res.batch.diverged.sum()),
+        "sweep_executor": executor,
+        "sweep_threads": threads,
+    }

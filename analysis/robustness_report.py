@@ -80,7 +80,14 @@ def _scatter(result: RobustnessResult, metric: str) -> bytes:
         ax.scatter(x[~b.diverged], y[~b.diverged], s=6, color="#3b73b9", label="runs")
         if b.diverged.any():
             top = np.nanmax(y) if np.isfinite(y).any() else 1.0
-            ax.scatter(x[b.diverged], np.full(int(b.diverged.sum()), top), s=14, marker="x", color="#a31515", label="diverged")
+            ax.scatter(
+                x[b.diverged],
+                np.full(int(b.diverged.sum()), top),
+                s=14,
+                marker="x",
+                color="#a31515",
+                label="diverged",
+            )
             ax.legend(fontsize=7)
         ax.set_xlabel(name)
         ax.set_ylabel(metric, fontsize=8)
@@ -142,7 +149,12 @@ def _write_csv(path: Path, result: RobustnessResult) -> None:
             w.writerow(
                 [i, *(repr(float(b.parameters[i, j])) for j in idx)]
                 + [repr(float(b.metrics[m][i])) for m in METRIC_NAMES]
-                + [int(b.diverged[i]), repr(float(b.diverged_at[i])), b.reasons[i] or "", b.seeds[i] if b.seeds[i] is not None else ""]
+                + [
+                    int(b.diverged[i]),
+                    repr(float(b.diverged_at[i])),
+                    b.reasons[i] or "",
+                    b.seeds[i] if b.seeds[i] is not None else "",
+                ]
             )
 
 
@@ -158,7 +170,11 @@ def _render(context: dict[str, Any]) -> str:
 
 
 def write_study(
-    folder: str | Path, spec: LoopSpec, result: RobustnessResult, metric: str = "position_error_max", worst: int = 3
+    folder: str | Path,
+    spec: LoopSpec,
+    result: RobustnessResult,
+    metric: str = "position_error_max",
+    worst: int = 3,
 ) -> list[str]:
     """Write the study's files into *folder* (which must exist).
 
@@ -193,7 +209,10 @@ def write_study(
         images["worst.png"] = _worst_figure(runs, metric)
     for name, data in images.items():
         atomic_write_bytes(out / name, data)
-    embedded = {name: "data:image/png;base64," + base64.b64encode(data).decode("ascii") for name, data in images.items()}
+    embedded = {
+        name: "data:image/png;base64," + base64.b64encode(data).decode("ascii")
+        for name, data in images.items()
+    }
     context = {
         "summary": summary,
         "metric": metric,

@@ -40,7 +40,9 @@ __all__ = ["BatchResult", "simulate_batch", "parameter_matrix", "METRIC_NAMES"]
 
 #: Scalar metrics kept per run (the :class:`~.metrics.TrackingMetrics` fields that vary).
 METRIC_NAMES = tuple(
-    f for f in TrackingMetrics.__dataclass_fields__ if f not in ("settle_time", "edge_window", "startup_window")
+    f
+    for f in TrackingMetrics.__dataclass_fields__
+    if f not in ("settle_time", "edge_window", "startup_window")
 )
 
 
@@ -146,7 +148,9 @@ def parameter_matrix(loop: ClosedLoop, parameters: Any) -> np.ndarray:
         rows = np.atleast_2d(np.asarray(parameters, dtype=float))
     n_p = loop.p0.size
     if rows.ndim != 2 or rows.shape[1] != n_p or rows.shape[0] < 1:
-        raise ModelError(f"parameters must be N x {n_p} numbers ({', '.join(loop.parameter_names)}), got {rows.shape}")
+        raise ModelError(
+            f"parameters must be N x {n_p} numbers ({', '.join(loop.parameter_names)}), got {rows.shape}"
+        )
     if not np.isfinite(rows).all():
         bad = int(np.argmax(~np.isfinite(rows).all(axis=1)))
         raise ModelError(f"parameter set {bad} is not finite")
@@ -185,7 +189,9 @@ def _group_of(name: str) -> tuple[str, int]:
     raise ModelError(f"output {name!r} has no group")  # pragma: no cover - every signal has one
 
 
-def _trace_columns(loop: ClosedLoop, sim: FixedStepSimulator, names: Sequence[str]) -> dict[str, tuple[str, int]]:
+def _trace_columns(
+    loop: ClosedLoop, sim: FixedStepSimulator, names: Sequence[str]
+) -> dict[str, tuple[str, int]]:
     """Signal name -> (record group, column) for the decimated traces."""
     out: dict[str, tuple[str, int]] = {}
     states = loop.states.names[: sim.n_record]
@@ -254,9 +260,17 @@ def _start_runs(
             continue
         mon = None
         if settings["monitor"] is not None:
-            mon = divergence_monitor(loop, settings["duration"], sim.dt, "rk4", x0, p, bool(sim.n_shift), settings["monitor"])
+            mon = divergence_monitor(
+                loop, settings["duration"], sim.dt, "rk4", x0, p, bool(sim.n_shift), settings["monitor"]
+            )
         seed = settings["seeds"][i]
-        run = _Run(i, mon, MetricsAccumulator(loop.t0, settings["edges"]), None if seed is None else make_rng(seed), {})
+        run = _Run(
+            i,
+            mon,
+            MetricsAccumulator(loop.t0, settings["edges"]),
+            None if seed is None else make_rng(seed),
+            {},
+        )
         if mon is not None:
             head = group.x[g, loop.n_core : loop.n_core + sim.delay_width] if sim.n_shift else None
             try:
@@ -371,8 +385,12 @@ def simulate_batch(
     group = _Group(sim, size, threads)
     finished: list[_Run] = []
     for start in range(0, n, size):
-        finished += _run_group(loop, sim, group, list(range(start, min(start + size, n))), params, n_steps, settings)
-    return _collect(loop, params, finished, n_steps, dt, settings, {"threads": threads, "runs_per_call": size})
+        finished += _run_group(
+            loop, sim, group, list(range(start, min(start + size, n))), params, n_steps, settings
+        )
+    return _collect(
+        loop, params, finished, n_steps, dt, settings, {"threads": threads, "runs_per_call": size}
+    )
 
 
 def _run_group(
@@ -423,7 +441,11 @@ def _collect(
     for run in runs:
         i = run.index
         if run.failed is not None:
-            diverged[i], when[i], reasons[i] = True, run.failed.t if run.failed.t is not None else math.nan, str(run.failed)
+            diverged[i], when[i], reasons[i] = (
+                True,
+                run.failed.t if run.failed.t is not None else math.nan,
+                str(run.failed),
+            )
         else:
             values = run.metrics.result().to_dict()
             for name in METRIC_NAMES:

@@ -134,7 +134,12 @@ def _plain_chunk(loop: Any, dt: float, m: int) -> Any:
     step = rk4_step(loop.f_noisy, dt)
     acc = step.mapaccum("plain_acc", m, [0], [0], {"base": max(2, math.ceil(math.sqrt(m)))})
     n = loop.n_states
-    xs, ts, ps, ns = ca.MX.sym("x0", n), ca.MX.sym("t", 1, m), ca.MX.sym("p", loop.p0.size), ca.MX.sym("noise", 2, m)
+    xs, ts, ps, ns = (
+        ca.MX.sym("x0", n),
+        ca.MX.sym("t", 1, m),
+        ca.MX.sym("p", loop.p0.size),
+        ca.MX.sym("noise", 2, m),
+    )
     xall = acc(xs, ts, ca.repmat(ps, 1, m), ns)
     return compile_function(ca.Function("plain_chunk", [xs, ts, ps, ns], [xall])).function
 
@@ -149,7 +154,11 @@ def _run_plain(chunk: Any, x0: np.ndarray, p: np.ndarray, n_steps: int, dt: floa
     nz = np.zeros((m, 2))
     for c in range(n_chunks):
         k0 = c * m
-        call_into(chunk, [out[k0].copy(), dt * np.arange(k0, k0 + m, dtype=float), p, nz], [out[k0 + 1 : k0 + 1 + m]])
+        call_into(
+            chunk,
+            [out[k0].copy(), dt * np.arange(k0, k0 + m, dtype=float), p, nz],
+            [out[k0 + 1 : k0 + 1 + m]],
+        )
     return out[: n_steps + 1]
 
 
@@ -233,7 +242,7 @@ def _batch_times(loop: Any, duration: float, dt: float, runs: int, single_s: flo
     p[:, loop.parameters.index("mass")] *= np.linspace(0.9, 1.1, runs)
     out: dict[str, Any] = {"batch_runs": runs, "single_runs_per_s": 1.0 / single_s}
     for threads in (1, 2):
-        wall, _, _ = _best(lambda: simulate_batch(loop, p, duration, dt, threads=threads), 2)
+        wall, _, _ = _best(lambda n=threads: simulate_batch(loop, p, duration, dt, threads=n), 2)
         out[f"batch_{threads}_thread_runs_per_s"] = runs / wall
         out[f"batch_{threads}_thread_runs_per_s_per_core"] = runs / wall / threads
     out["batch_2_threads_over_single"] = out["batch_2_thread_runs_per_s"] * single_s
@@ -241,7 +250,9 @@ def _batch_times(loop: Any, duration: float, dt: float, runs: int, single_s: flo
     return out
 
 
-def _references(loop: Any, config: Any, duration: float, dt: float, quick: bool, states: np.ndarray, integ_s: float) -> dict[str, Any]:
+def _references(
+    loop: Any, config: Any, duration: float, dt: float, quick: bool, states: np.ndarray, integ_s: float
+) -> dict[str, Any]:
     """solve_ivp on the NumPy model and a Python loop over the CasADi step (as before)."""
     from scipy.integrate import solve_ivp
 
@@ -252,7 +263,15 @@ def _references(loop: Any, config: Any, duration: float, dt: float, quick: bool,
     n_steps = int(round(duration / dt))
     ivp_T = min(duration, 10.0) if quick else duration
     start = time.perf_counter()
-    sol = solve_ivp(numpy_closed_loop_rhs, (0.0, ivp_T), x0, method="RK45", rtol=1e-8, atol=1e-10, args=(PaperLoopConstants(config),))
+    sol = solve_ivp(
+        numpy_closed_loop_rhs,
+        (0.0, ivp_T),
+        x0,
+        method="RK45",
+        rtol=1e-8,
+        atol=1e-10,
+        args=(PaperLoopConstants(config),),
+    )
     ivp_s = (time.perf_counter() - start) * duration / ivp_T
     agreement = float(np.max(np.abs(sol.y[:, -1] - states[int(round(ivp_T / dt))])))
     step = rk4_step(loop.f_noisy, dt)
@@ -326,7 +345,12 @@ def speed_benchmark(
 
     config = Config(eso=ESOGains.paper())
     loop = closed_loop(config, circle_reference(), "constant")
-    out: dict[str, Any] = {"duration_s": duration, "dt": dt, "steps": int(round(duration / dt)), "cores": os.cpu_count()}
+    out: dict[str, Any] = {
+        "duration_s": duration,
+        "dt": dt,
+        "steps": int(round(duration / dt)),
+        "cores": os.cpu_count(),
+    }
     out.update(_compile_times(loop, dt))
     sim = _simulation_times(loop, duration, dt, repeats)
     states = sim.pop("states")

@@ -45,8 +45,8 @@ import numpy as np
 from dmeda_ctrl.errors import ModelError
 
 from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
-from .eso import ESO_STATES
 from .compiled import compile_cached
+from .eso import ESO_STATES
 from .integrators import rk4_expr, rk4_step
 
 __all__ = [
@@ -249,7 +249,11 @@ def _record_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
         x_next = ca.vertcat(xk_next, buf[w:], fresh)
         groups = dict(zip(CLOSED_LOOP_OUTPUTS.groups, loop.core_outputs(xk, t, p, noise, applied)))
     names = ["states"] + (["applied"] if n_shift else []) + list(_recorded_outputs(loop, n_shift))
-    values = {"states": xk if n_shift else x, "applied": buf[0 : loop.delay_width] if n_shift else None, **groups}
+    values = {
+        "states": xk if n_shift else x,
+        "applied": buf[0 : loop.delay_width] if n_shift else None,
+        **groups,
+    }
     return ca.Function(
         "rk4_record_step",
         [x, t, p, noise],
@@ -270,7 +274,9 @@ def _applied_torque_source(loop: ClosedLoop, n_shift: int) -> str:
 
 
 def _recorded_outputs(loop: ClosedLoop, n_shift: int) -> tuple[str, ...]:
-    skip = {"z2", "dvc"} | ({"tau_applied"} if _applied_torque_source(loop, n_shift) != "tau_applied" else set())
+    skip = {"z2", "dvc"} | (
+        {"tau_applied"} if _applied_torque_source(loop, n_shift) != "tau_applied" else set()
+    )
     return tuple(g for g in CLOSED_LOOP_OUTPUTS.groups if g not in skip)
 
 
@@ -374,7 +380,9 @@ def fixed_step_simulator(
             return found
     recipe = f"{_BUILDER}|{digest}|dt={dt!r}|shift={n_shift}|m={m}"
     if compile:
-        res = compile_cached("sim_chunk", recipe, lambda: _build_chunk(loop, dt, n_shift, m), directory=folder)
+        res = compile_cached(
+            "sim_chunk", recipe, lambda: _build_chunk(loop, dt, n_shift, m), directory=folder
+        )
         chunk, compiled, seconds = res.function, res.compiled, res.seconds
     else:
         chunk, compiled, seconds = _build_chunk(loop, dt, n_shift, m), False, 0.0
@@ -510,5 +518,7 @@ def integrate(
         x, x_next = x_next, x
         if on_chunk is not None:
             k1 = min(k0 + m, n_samples)
-            on_chunk(times[k0:k1], {name: b[k0:k1] for name, b in rec.items()}, extremes if k1 == k0 + m else None)
+            on_chunk(
+                times[k0:k1], {name: b[k0:k1] for name, b in rec.items()}, extremes if k1 == k0 + m else None
+            )
     return sim.signals({name: b[:n_samples] for name, b in rec.items()})

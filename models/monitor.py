@@ -399,7 +399,9 @@ class DivergenceMonitor:
             The delayed value applied at *t* (shift-register delay).
         """
         x = np.asarray(state, dtype=float)[None, :]
-        self.check_chunk(np.array([t], dtype=float), x, None if applied is None else np.asarray(applied)[None, :])
+        self.check_chunk(
+            np.array([t], dtype=float), x, None if applied is None else np.asarray(applied)[None, :]
+        )
 
     def check_chunk(
         self,
@@ -462,7 +464,8 @@ class DivergenceMonitor:
 
             k = self._first(states, far)
             dist = math.hypot(
-                max(x0 - states[k, ix], states[k, ix] - x1, 0.0), max(y0 - states[k, iy], states[k, iy] - y1, 0.0)
+                max(x0 - states[k, ix], states[k, ix] - x1, 0.0),
+                max(y0 - states[k, iy], states[k, iy] - y1, 0.0),
             )
             self.fail(float(times[k]), f"position {dist:.3g} m away from the reference (bound {d:.3g} m)")
         for col, bound, label, unit in (
@@ -472,7 +475,8 @@ class DivergenceMonitor:
             if max(hi[col], -lo[col]) > bound:
                 k = self._first(states, lambda s, c=col, lim=bound: np.abs(s[:, c]) > lim)
                 self.fail(
-                    float(times[k]), f"{label} = {abs(states[k, col]):.3g} {unit} beyond the bound {bound:.3g} {unit}"
+                    float(times[k]),
+                    f"{label} = {abs(states[k, col]):.3g} {unit} beyond the bound {bound:.3g} {unit}",
                 )
         if self._others and max(max(hi[i], -lo[i]) for i in self._others) > b.state:
             k = self._first(states, lambda s: (np.abs(s[:, self.others]) > b.state).any(axis=1))
@@ -504,7 +508,10 @@ class DivergenceMonitor:
             return
         s = list(self._spreads)
         if all(b >= o.growth_factor * a and a > 0 for a, b in zip(s[:-1], s[1:])):
-            self.fail(t, f"exponential growth of the speed oscillation (x{s[-1] / s[0]:.3g} over {o.growth_windows} windows of {length:.3g} s)")
+            self.fail(
+                t,
+                f"exponential growth of the speed oscillation (x{s[-1] / s[0]:.3g} over {o.growth_windows} windows of {length:.3g} s)",
+            )
 
     def _first(self, states: np.ndarray, bad: Any) -> int:
         mask = np.asarray(bad(states))
@@ -557,7 +564,9 @@ class DivergenceMonitor:
                 f"fixed-step RK4 is unstable at dt = {self.dt:g} s: dt·ρ(J) = {self.dt * rho:.3g}, "
                 f"eigenvalue {lam:.4g} 1/s gives |R(dt·λ)| = {amp:.3g} > 1",
             )
-        err = float(np.max(np.abs(diff) * (16.0 / 15.0) / self._scale)) if np.isfinite(diff).all() else math.inf
+        err = (
+            float(np.max(np.abs(diff) * (16.0 / 15.0) / self._scale)) if np.isfinite(diff).all() else math.inf
+        )
         self.max_step_error = max(self.max_step_error, err)
         if err > self.options.step_tolerance:
             self.fail(
@@ -654,4 +663,6 @@ def divergence_monitor(
     others = [i for i in range(len(names)) if i not in (ix, iy, ith, iv, iw)]
     fixed = method == "rk4" and dt is not None
     probe = _probe_function(loop, float(dt), shift) if fixed and dt is not None else None
-    return DivergenceMonitor(bounds, (ix, iy), (iv, iw), others, loop.t0, duration, dt if fixed else None, method, probe, p, o)
+    return DivergenceMonitor(
+        bounds, (ix, iy), (iv, iw), others, loop.t0, duration, dt if fixed else None, method, probe, p, o
+    )

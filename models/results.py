@@ -238,7 +238,9 @@ def output_function(
 _OUTPUTS: dict[tuple[str, int, bool, bool], ca.Function] = {}
 
 
-def cached_output_function(loop: ClosedLoop, samples: int = 2000, compile: bool = True, core: bool = False) -> ca.Function:
+def cached_output_function(
+    loop: ClosedLoop, samples: int = 2000, compile: bool = True, core: bool = False
+) -> ca.Function:
     """:func:`output_function`, kept in memory per closed-loop content (no rebuild per call).
 
     Parameters
@@ -404,7 +406,13 @@ def run_metrics(
     """
     acc = MetricsAccumulator(times[0], loop.disturbance.profile.edges_until(times[-1]))
     acc.add(
-        times, states, signals["ref"], signals["e"], z2=signals["z2"], xt=signals["xt"], commands=signals["vc"]
+        times,
+        states,
+        signals["ref"],
+        signals["e"],
+        z2=signals["z2"],
+        xt=signals["xt"],
+        commands=signals["vc"],
     )
     return acc.result()
 

@@ -123,9 +123,7 @@ def check_run(duration: Any, dt: Any, method: str = "rk4", delay: float = 0.0) -
     return duration, dt, int(math.ceil(n_steps))
 
 
-def _vectors(
-    loop: ClosedLoop, p: Any, x0: Any, initial_offset: float
-) -> tuple[np.ndarray, np.ndarray]:
+def _vectors(loop: ClosedLoop, p: Any, x0: Any, initial_offset: float) -> tuple[np.ndarray, np.ndarray]:
     p = loop.p0 if p is None else np.asarray(p, dtype=float).ravel()
     if p.size != loop.p0.size or not np.all(np.isfinite(p)):
         raise ModelError(f"p must be {loop.p0.size} finite numbers ({', '.join(loop.parameter_names)})")
@@ -296,7 +294,10 @@ def simulate(
         return _simulate_fixed(loop, sim, x0, p, n_steps, seed, options, meta)
     times = loop.t0 + dt * np.arange(n_steps + 1)
     mon = divergence_monitor(loop, duration, dt, "cvodes", x0, p, False, options) if options else None
-    budget = (int(max_steps), cvodes_wall_time() if wall_time is None else require_positive("wall_time", wall_time))
+    budget = (
+        int(max_steps),
+        cvodes_wall_time() if wall_time is None else require_positive("wall_time", wall_time),
+    )
     states = _run_cvodes(loop, x0, p, times, (rtol, atol), budget, mon)
     if mon is None:
         _final_check(times, states)
@@ -312,7 +313,9 @@ def simulate(
 
 
 # --------------------------------------------------------------------------- CVODES
-def _cvodes_integrator(loop: ClosedLoop, offsets: tuple[float, ...], tol: tuple[float, float], max_steps: int) -> ca.Function:
+def _cvodes_integrator(
+    loop: ClosedLoop, offsets: tuple[float, ...], tol: tuple[float, float], max_steps: int
+) -> ca.Function:
     """CVODES on ``ẋ = f(x, t_a + τ, p)`` from τ = 0 to the grid *offsets* (cached per loop)."""
     cache = _INTEGRATORS.setdefault(loop, {})
     key = (offsets, tol, max_steps)
@@ -370,7 +373,9 @@ def _run_cvodes(
             grid.append(b - a)
         offsets = tuple(round(g / dt, 9) * dt for g in grid)
         try:
-            res = np.asarray(_cvodes_integrator(loop, offsets, tol, max_steps)(x0=xk, p=np.append(p, a))["xf"])
+            res = np.asarray(
+                _cvodes_integrator(loop, offsets, tol, max_steps)(x0=xk, p=np.append(p, a))["xf"]
+            )
         except RuntimeError as exc:
             text = str(exc)
             if "TOO_MUCH_WORK" in text or "too much work" in text.lower():
@@ -379,7 +384,9 @@ def _run_cvodes(
                     f"t = {a:.6g} s (stiff or diverging); raise max_steps, loosen rtol/atol or use "
                     "--method rk4 with a small --dt"
                 ) from None
-            raise SimulationError(f"CVODES failed on [{a:g}, {b:g}] s: {text.splitlines()[-1] if text else exc}") from None
+            raise SimulationError(
+                f"CVODES failed on [{a:g}, {b:g}] s: {text.splitlines()[-1] if text else exc}"
+            ) from None
         out[idx] = res[:, : idx.size].T
         xk = res[:, -1]
         if mon is not None and idx.size:

@@ -15,7 +15,11 @@ integrator's learnt disturbance ``−K_i ξ``; SMC — the equivalent-control es
 Repeats (Table 2): repeat r scales the plant's ε_d by a factor ``s_r ~ U(0.8, 1.2)`` (the
 controllers keep their nominal design) and, for the noise row, draws its own noise
 sequence; the seeds are shared by all controllers of a repeat (common random numbers), so
-the Wilcoxon signed-rank test against DME-DA is paired.
+the Wilcoxon signed-rank test against DME-DA is paired.  The repeats of one (row,
+controller) run as one :func:`~dmeda_ctrl.models.batch.simulate_batch` (the parameter sets
+differ only in ε_d) whenever the row's metric is a tracking metric of the batch; the
+baselines' implied disturbance estimates (square-wave row) need the full series and run
+one :func:`control_run` each.
 """
 
 from __future__ import annotations
@@ -73,7 +77,19 @@ SCENARIOS: dict[str, dict[str, Any]] = {
 
 
 def scenario_settings(name: str, quick: bool) -> dict[str, Any]:
-    """Settings of scenario *name* with the duration resolved for *quick*."""
+    """Settings of scenario *name* with the duration resolved for *quick*.
+
+    Parameters
+    ----------
+    name : str
+        Key of :data:`SCENARIOS`.
+    quick : bool
+        Short durations.
+
+    Returns
+    -------
+    dict
+    """
     s = dict(SCENARIOS[name])
     s["duration"] = s.pop("quick") if quick else s["duration"]
     s.setdefault("noise", 0.0)
@@ -114,8 +130,22 @@ def _loop(column: str, reference: str, disturbance: str, noise: float, delay: fl
     return loop, fixed_step_simulator(loop, DT)
 
 
-def estimate_series(column: str, loop, result) -> np.ndarray:
-    """The controller's disturbance estimate (N, 2) on a simulated run (module docstring)."""
+def estimate_series(column: str, loop: Any, result: Any) -> np.ndarray:
+    """The controller's disturbance estimate (N, 2) on a simulated run (module docstring).
+
+    Parameters
+    ----------
+    column : str
+        Controller column.
+    loop : ClosedLoop
+        Its closed loop.
+    result : SimulationResult
+        The run.
+
+    Returns
+    -------
+    ndarray (N, 2)
+    """
     from dmeda_ctrl.models.baselines import controller_disturbance_estimate
 
     return controller_disturbance_estimate(loop, result)
@@ -182,6 +212,12 @@ def control_run(
         Factor on the plant's ε_d (the Table 2 repeats).
     series_every : int
         If > 0, also return the time series down-sampled by this factor (figures).
+
+    Returns
+    -------
+    dict
+        Scenario, controller, seed, scale, ``diverged`` (with the monitor's ``error``), the
+        tracking metrics and the scenario's extra quantities.
     """
     from dmeda_ctrl.models.metrics import estimation_mask
     from dmeda_ctrl.models.simulate import simulate
@@ -236,8 +272,90 @@ def control_run(
     return out
 
 
+#: Metrics of :func:`control_run` that a batch run provides too.
+_BATCH_METRICS = (
+    "position_error_max",
+    "position_error_rms",
+    "steady_position_error_max",
+    "lateral_error_max",
+    "overshoot_percent",
+    "velocity_error_rms",
+    "angular_velocity_error_rms",
+    "itae_position",
+)
+
+
+def _batchable(scenario: str, column: str) -> bool:
+    """True when every quantity :func:`control_run` returns comes from the batch metrics."""
+    if scenario in ("noise", "delay", "delay_aware"):
+        return True
+    return scenario == "fig10_square" and column.startswith("dme-da")  # the estimate is the ESO's z2
+
+
+def _scaled(loop: Any, scales: list[float]) -> np.ndarray:
+    p = np.tile(np.asarray(loop.p0, dtype=float), (len(scales), 1))
+    for name in ("disturbance_x", "disturbance_y", "disturbance_theta"):
+        p[:, loop.parameter_names.index(name)] *= np.asarray(scales, dtype=float)
+    return p
+
+
 def control_repeats(
     scenario: str, column: str, seeds: list[int], disturbance_scales: list[float], quick: bool = False
 ) -> list[dict[str, Any]]:
-    """:func:`control_run` for each (seed, ε_d scale) pair — one task, one loop build."""
-    return [control_run(scenario, column, s, quick, d) for s, d in zip(seeds, disturbance_scales)]
+    """:func:`control_run` for each (seed, ε_d scale) pair — one task, one loop build, one batch.
+
+    Parameters
+    ----------
+    scenario : str
+        Key of :data:`SCENARIOS`.
+    column : str
+        One of :data:`CONTROLLER_COLUMNS`.
+    seeds : list of int
+        Noise seed of each repeat.
+    disturbance_scales : list of float
+        ε_d factor of each repeat.
+    quick : bool
+        Short durations.
+
+    Returns
+    -------
+    list of dict
+        One :func:`control_run`-like row per repeat (same keys and values, to rounding).
+    """
+    if len(seeds) != len(disturbance_scales):
+        raise ValueError("give one disturbance scale per seed")
+    if not _batchable(scenario, column):
+        return [control_run(scenario, column, s, quick, d) for s, d in zip(seeds, disturbance_scales)]
+    from dmeda_ctrl.models.batch import simulate_batch
+
+    s = scenario_settings(scenario, quick)
+    loop, _sim = _loop(column, s["reference"], s["disturbance"], s["noise"], s["delay"], s["delay_aware"])
+    x0 = loop.x0(s["offset"], at_rest=s["at_rest"])
+    batch = simulate_batch(
+        loop,
+        _scaled(loop, disturbance_scales),
+        s["duration"],
+        DT,
+        x0=x0,
+        seeds=[int(v) for v in seeds],
+        threads=1,
+    )
+    rows = []
+    for i, (seed, scale) in enumerate(zip(seeds, disturbance_scales)):
+        out: dict[str, Any] = {
+            "scenario": scenario,
+            "controller": column,
+            "seed": int(seed),
+            "disturbance_scale": float(scale),
+            "duration": s["duration"],
+            "diverged": bool(batch.diverged[i]),
+        }
+        if out["diverged"]:
+            out["error"] = batch.reasons[i]
+        else:
+            out.update({k: float(batch.metrics[k][i]) for k in _BATCH_METRICS})
+            if scenario == "fig10_square":
+                out["estimate_error_max"] = float(batch.metrics["disturbance_estimate_error_max"][i])
+                out["estimate_error_rms"] = float(batch.metrics["disturbance_estimate_error_rms"][i])
+        rows.append(out)
+    return rows

@@ -345,16 +345,117 @@ def table2_planning(ctx: BenchContext) -> tuple[list[dict], list[dict], list[dic
 
 
 # --------------------------------------------------------------------------- performance suites
+def _speed_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
+    """The side-by-side table of ``dmeda bench speed``."""
+    T = data["duration_s"]
+
+    def row(label: str, seconds: Any, simulated: float | None, note: str = "") -> dict[str, Any]:
+        rate = simulated / seconds if seconds and simulated else None
+        return {"quantity": label, "seconds": seconds, "realtime_factor": rate, "note": note}
+
+    integ = data["integration_s"]
+    rows = [
+        row(f"integration alone ({T:g} s, bare RK4 states)", integ, T, "reference of the ratios"),
+        row(
+            "recording chunk (states + outputs in the compiled graph)",
+            data["recording_chunk_s"],
+            T,
+            f"outputs {100 * data['outputs_share']:.0f} % of the integration (CPU)",
+        ),
+        row(
+            "repeated simulate, monitor off",
+            data["simulate_no_monitor_s"],
+            T,
+            f"metrics {100 * data['metrics_share']:.0f} % (CPU)",
+        ),
+        row(
+            "repeated simulate (cached simulator, monitor on)",
+            data["simulate_s"],
+            T,
+            f"{data['simulate_over_integration']:.2f}x the integration (CPU); monitor {100 * data['monitor_share']:.1f} % (CPU), "
+            f"{100 * data['monitor_share_measured_inside']:.1f} % timed inside",
+        ),
+    ]
+    if "track_wall_s" in data:
+        rows.append(
+            row(
+                f"dmeda track {data['track_duration_s']:g} s end to end (fresh process)",
+                data["track_wall_s"],
+                data["track_duration_s"],
+                f"{data['track_inside_s']:.3g} s inside run()",
+            )
+        )
+    if "track_startup_wall_s" in data:
+        rows.append(row("dmeda track start-up (0.1 s run)", data["track_startup_wall_s"], None))
+    for threads in (1, 2):
+        key = f"batch_{threads}_thread_runs_per_s"
+        if key in data:
+            rows.append(
+                {
+                    "quantity": f"batch throughput, {threads} thread(s)",
+                    "seconds": None,
+                    "realtime_factor": data[key] * T,
+                    "note": f"{data[key + '_per_core']:.3g} runs/s per core",
+                }
+            )
+    if "batch_2_threads_over_single" in data:
+        rows.append(
+            {
+                "quantity": "batch (2 threads) / single-run throughput",
+                "seconds": None,
+                "realtime_factor": None,
+                "note": f"{data['batch_2_threads_over_single']:.2f}x (goal 1.6x)",
+            }
+        )
+    if "sweep_runs_per_s" in data:
+        rows.append(
+            {
+                "quantity": f"sweep ({data['sweep_runs']} runs x {data['sweep_duration_s']:g} s)",
+                "seconds": data["sweep_wall_s"],
+                "realtime_factor": data["sweep_runs_per_s"] * data["sweep_duration_s"],
+                "note": f"{data['sweep_runs_per_s']:.3g} runs/s",
+            }
+        )
+    return rows
+
+
 def speed(ctx: BenchContext) -> ExperimentResult:
-    """Simulation speed (models.benchmark.speed_benchmark)."""
+    """Simulation speed, side by side: integration alone, repeated simulate, ``dmeda track`` end to
+    end, batch throughput per core, the sweep's runs per second (models.benchmark.speed_benchmark
+    and analysis.robustness.sweep_benchmark).
+
+    Parameters
+    ----------
+    ctx : BenchContext
+        The bench settings (``quick`` shortens the reference runs).
+
+    Returns
+    -------
+    ExperimentResult
+    """
     data = _call(ctx, "dmeda_ctrl.models.benchmark:speed_benchmark", "speed", quick=ctx.quick)
+    sweep = _call(
+        ctx, "dmeda_ctrl.analysis.robustness:sweep_benchmark", "sweep speed", runs=8 if ctx.quick else 32,
+        duration=10.0 if ctx.quick else 60.0,
+    )  # fmt: skip
+    data.update(sweep)
     rows = [{"quantity": k, "value": v} for k, v in _flat(data).items()]
-    return ExperimentResult(
+    res = ExperimentResult(
         "speed",
-        "Simulation speed (compiled RK4 vs solve_ivp vs Python loop)",
-        [Table("speed_timing", "speed_benchmark", rows, timing=True)],
+        "Simulation speed: integration, simulate, dmeda track, batch, sweep",
+        [
+            Table(
+                "speed_summary_timing", "Side by side (one run, one machine)", _speed_rows(data), timing=True
+            ),
+            Table("speed_timing", "speed_benchmark (every number)", rows, timing=True),
+        ],
         data=data,
     )
+    res.notes.append(
+        "Shares are CPU-time ratios to the bare RK4 integration measured in the same process; wall times on a "
+        "shared machine vary with its load."
+    )
+    return res
 
 
 def planning(ctx: BenchContext) -> ExperimentResult:

@@ -28,33 +28,63 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="parameter distributions by closed-loop parameter name: normal(mean,std), "
         "uniform(low,high), scale(low,high) (factor on the nominal), loguniform(low,high)",
     )
-    parser.add_argument("--out", required=True, metavar="DIR", help="output folder (runs.csv, summary.json, plots, index.html)")
+    parser.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="output folder (runs.csv, summary.json, plots, index.html)",
+    )
     parser.add_argument("--force", action="store_true", help="replace an earlier dmeda output folder")
     parser.add_argument("--runs", type=int, default=100, metavar="N", help="number of runs (default 100)")
-    parser.add_argument("--sampling", default="lhs", choices=("lhs", "sobol", "random"), help="design (default lhs)")
+    parser.add_argument(
+        "--sampling", default="lhs", choices=("lhs", "sobol", "random"), help="design (default lhs)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the design and the noise (default 0)")
-    parser.add_argument("--reference", default="circle", metavar="line|circle|PATH.json", help="reference (default circle)")
-    parser.add_argument("--controller", default="dme-da", metavar="NAME", help="velocity controller (default dme-da)")
+    parser.add_argument(
+        "--reference", default="circle", metavar="line|circle|PATH.json", help="reference (default circle)"
+    )
+    parser.add_argument(
+        "--controller", default="dme-da", metavar="NAME", help="velocity controller (default dme-da)"
+    )
     parser.add_argument("--disturbance", default="constant", choices=("none", "constant", "square"))
-    parser.add_argument("--duration", type=float, default=30.0, metavar="T", help="simulated time per run [s]")
+    parser.add_argument(
+        "--duration", type=float, default=30.0, metavar="T", help="simulated time per run [s]"
+    )
     parser.add_argument("--dt", type=float, default=1e-3, help="fixed RK4 step [s] (default 1e-3)")
     parser.add_argument("--noise", type=float, default=0.0, metavar="FRACTION", help="measurement noise")
     parser.add_argument("--delay", type=float, default=0.0, metavar="SECONDS", help="actuation delay [s]")
-    parser.add_argument("--torque-limit", type=float, default=None, metavar="NM", help="torque saturation [N·m]")
-    parser.add_argument("--initial-offset", type=float, default=0.0, metavar="METRES", help="initial lateral offset")
     parser.add_argument(
-        "--metric", default="position_error_max", help="ranking / worst-case metric (default position_error_max)"
+        "--torque-limit", type=float, default=None, metavar="NM", help="torque saturation [N·m]"
     )
     parser.add_argument(
-        "--worst-case", type=int, default=0, metavar="EVALUATIONS", help="also search the worst case (budget; 0: no)"
+        "--initial-offset", type=float, default=0.0, metavar="METRES", help="initial lateral offset"
+    )
+    parser.add_argument(
+        "--metric",
+        default="position_error_max",
+        help="ranking / worst-case metric (default position_error_max)",
+    )
+    parser.add_argument(
+        "--worst-case",
+        type=int,
+        default=0,
+        metavar="EVALUATIONS",
+        help="also search the worst case (budget; 0: no)",
     )
     parser.add_argument("--algorithm", default="pso", help="optimiser of the worst-case search (default pso)")
     parser.add_argument(
-        "--executor", default="serial", choices=("serial", "thread", "process", "dask"), help="where runs execute"
+        "--executor",
+        default="serial",
+        choices=("serial", "thread", "process", "dask"),
+        help="where runs execute",
     )
     parser.add_argument("--workers", type=int, default=None, help="threads / processes of a local pool")
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS", help="dask.distributed scheduler (--executor dask)")
-    parser.add_argument("--threads", type=int, default=1, help="threads of each task's mapped simulation (default 1)")
+    parser.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS", help="dask.distributed scheduler (--executor dask)"
+    )
+    parser.add_argument(
+        "--threads", type=int, default=1, help="threads of each task's mapped simulation (default 1)"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -88,15 +118,21 @@ def _spec(args: argparse.Namespace):
 
 def _text(payload: dict) -> str:
     s = payload["summary"]
-    lines = [f"{s['runs']} runs, {s['diverged']} diverged ({100 * s['diverged_share']:.1f} %); {payload['out']}"]
+    lines = [
+        f"{s['runs']} runs, {s['diverged']} diverged ({100 * s['diverged_share']:.1f} %); {payload['out']}"
+    ]
     for name in ("position_error_max", "steady_position_error_max", payload["metric"]):
         st = s["metrics"].get(name)
         if st and st["n"]:
-            lines.append(f"{name:28s} mean {st['mean']:.4g}  p50 {st['p50']:.4g}  p95 {st['p95']:.4g}  max {st['max']:.4g}")
+            lines.append(
+                f"{name:28s} mean {st['mean']:.4g}  p50 {st['p50']:.4g}  p95 {st['p95']:.4g}  max {st['max']:.4g}"
+            )
     w = s.get("worst_case")
     if w:
         where = ", ".join(f"{k}={v:.4g}" for k, v in w["parameters"].items())
-        lines.append(f"worst case {w['metric']} = {'diverged' if w['diverged'] else format(w['value'], '.4g')} at {where}")
+        lines.append(
+            f"worst case {w['metric']} = {'diverged' if w['diverged'] else format(w['value'], '.4g')} at {where}"
+        )
     return "\n".join(dict.fromkeys(lines))
 
 
@@ -138,5 +174,7 @@ def run(args: argparse.Namespace) -> int:
     payload = {"out": str(args.out), "files": files, "metric": args.metric, "summary": result.summary()}
     emit(args, payload, lambda: _text(payload))
     if result.batch.diverged.any():
-        sys.stderr.write(f"dmeda sweep: {int(result.batch.diverged.sum())} run(s) diverged (listed in summary.json)\n")
+        sys.stderr.write(
+            f"dmeda sweep: {int(result.batch.diverged.sum())} run(s) diverged (listed in summary.json)\n"
+        )
     return 0

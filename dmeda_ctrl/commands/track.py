@@ -277,7 +277,9 @@ def run(args: argparse.Namespace) -> int:
         return 1
     payload = dict(result.metrics.to_dict())
     payload.update(_controller_estimate_metrics(loop, result))
-    payload.update(settings, diverged=False, delay=result.meta.get("delay", 0.0), compiled=result.meta.get("compiled"))
+    payload.update(
+        settings, diverged=False, delay=result.meta.get("delay", 0.0), compiled=result.meta.get("compiled")
+    )
     if args.plot:
         result.plot(args.plot)
         payload["plot"] = str(args.plot)
