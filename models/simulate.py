@@ -31,7 +31,7 @@ import math
 import os
 import time
 import weakref
-from typing import Any
+from typing import Any, NoReturn
 
 import casadi as ca
 import numpy as np
@@ -62,8 +62,10 @@ __all__ = [
 _METHODS = ("rk4", "cvodes")
 #: Default bound on CVODES' internal steps between two output samples.
 CVODES_MAX_STEPS = 100_000
-#: Output samples per CVODES call (the granularity of the checks and of the wall-time limit).
+#: Output samples (and simulated seconds) per CVODES call: the granularity of the checks and
+#: of the wall-time limit.
 _CVODES_PIECE = 500
+_CVODES_PIECE_SECONDS = 0.5
 _INTEGRATORS: weakref.WeakKeyDictionary[ClosedLoop, dict[tuple[Any, ...], ca.Function]] = (
     weakref.WeakKeyDictionary()
 )
@@ -333,20 +335,73 @@ def _cvodes_integrator(
     return integ
 
 
-def _pieces(times: np.ndarray, bounds: list[float]) -> list[tuple[float, np.ndarray, float]]:
-    """(start, sample indices, end) pieces: between jump times, at most _CVODES_PIECE samples."""
+def _pieces(times: np.ndarray, bounds: list[float], dt: float) -> list[tuple[float, np.ndarray, float]]:
+    """(start, sample indices, end) pieces: between jump times, at most _CVODES_PIECE samples
+    and about _CVODES_PIECE_SECONDS of simulated time."""
     out = []
+    size = max(1, min(_CVODES_PIECE, int(round(_CVODES_PIECE_SECONDS / dt))))
     for a, b in zip(bounds[:-1], bounds[1:]):
         idx = np.flatnonzero((times > a) & (times <= b + 1e-12 * max(1.0, abs(b))))
         start = a
-        for k in range(0, max(idx.size, 1), _CVODES_PIECE):
-            part = idx[k : k + _CVODES_PIECE]
-            last = k + _CVODES_PIECE >= idx.size
+        for k in range(0, max(idx.size, 1), size):
+            part = idx[k : k + size]
+            last = k + size >= idx.size
             end = b if last else float(times[part[-1]])
             out.append((start, part, end))
             if part.size:
                 start = float(times[part[-1]])
     return out
+
+
+class _TooMuchWork(Exception):
+    """CVODES hit max_steps inside a piece."""
+
+
+def _cvodes_piece(
+    loop: ClosedLoop,
+    xk: np.ndarray,
+    p: np.ndarray,
+    a: float,
+    offsets: tuple[float, ...],
+    tol: tuple[float, float],
+    max_steps: int,
+) -> np.ndarray:
+    """States at ``a + offsets`` from *xk* at *a* (columns)."""
+    try:
+        return np.asarray(_cvodes_integrator(loop, offsets, tol, max_steps)(x0=xk, p=np.append(p, a))["xf"])
+    except RuntimeError as exc:
+        text = str(exc)
+        if "TOO_MUCH_WORK" in text or "too much work" in text.lower():
+            raise _TooMuchWork() from None
+        last = text.splitlines()[-1] if text else repr(exc)
+        raise SimulationError(f"CVODES failed after t = {a:g} s: {last}") from None
+
+
+def _too_much_work(a: float, max_steps: int) -> SimulationError:
+    return SimulationError(
+        f"CVODES needed more than {max_steps} steps between two output samples after t = {a:.6g} s "
+        "(stiff or diverging); raise max_steps, loosen rtol/atol or use --method rk4 with a small --dt"
+    )
+
+
+def _sample_by_sample(
+    loop: ClosedLoop, xk: np.ndarray, p: np.ndarray, a: float, times: np.ndarray, idx: np.ndarray,
+    out: np.ndarray, ctx: tuple[tuple[float, float], int, DivergenceMonitor | None],
+) -> NoReturn:  # fmt: skip
+    """Redo a piece that ran out of steps one sample at a time, checking each sample: a
+    diverging solution is reported as such (not as a step-budget failure)."""
+    tol, max_steps, mon = ctx
+    start = a
+    for k in idx:
+        try:
+            res = _cvodes_piece(loop, xk, p, start, (float(times[k]) - start,), tol, max_steps)
+        except _TooMuchWork:
+            raise _too_much_work(start, max_steps) from None
+        out[k] = xk = res[:, -1]
+        if mon is not None:
+            mon.check_chunk(times[k : k + 1], out[k : k + 1])
+        start = float(times[k])
+    raise _too_much_work(start, max_steps)  # the piece's end (a jump time) was the hard part
 
 
 def _run_cvodes(
@@ -367,26 +422,15 @@ def _run_cvodes(
     if mon is not None:
         mon.start(t0, x0)
     xk, begin = np.asarray(x0, dtype=float), time.perf_counter()
-    for a, idx, b in _pieces(times, [t0, *sorted(set(edges)), t_end]):
+    for a, idx, b in _pieces(times, [t0, *sorted(set(edges)), t_end], dt):
         grid = list(times[idx] - a)
         if idx.size == 0 or times[idx[-1]] < b:
             grid.append(b - a)
         offsets = tuple(round(g / dt, 9) * dt for g in grid)
         try:
-            res = np.asarray(
-                _cvodes_integrator(loop, offsets, tol, max_steps)(x0=xk, p=np.append(p, a))["xf"]
-            )
-        except RuntimeError as exc:
-            text = str(exc)
-            if "TOO_MUCH_WORK" in text or "too much work" in text.lower():
-                raise SimulationError(
-                    f"CVODES needed more than {max_steps} steps between two output samples after "
-                    f"t = {a:.6g} s (stiff or diverging); raise max_steps, loosen rtol/atol or use "
-                    "--method rk4 with a small --dt"
-                ) from None
-            raise SimulationError(
-                f"CVODES failed on [{a:g}, {b:g}] s: {text.splitlines()[-1] if text else exc}"
-            ) from None
+            res = _cvodes_piece(loop, xk, p, a, offsets, tol, max_steps)
+        except _TooMuchWork:
+            _sample_by_sample(loop, xk, p, a, times, idx, out, (tol, max_steps, mon))
         out[idx] = res[:, : idx.size].T
         xk = res[:, -1]
         if mon is not None and idx.size:

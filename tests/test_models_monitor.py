@@ -1,0 +1,180 @@
+"""The divergence monitor: diverged or numerically invalid runs fail; valid runs pass.
+
+Cross-checks: the RK4 stability boundary against the root of R(z) = −1, the step-doubling
+estimate against the true one-step error (CVODES at tight tolerance), fixed-step garbage
+against CVODES, and bounded CVODES work.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from dmeda_ctrl.config import Config, DynamicGains, default_config
+from dmeda_ctrl.errors import DivergenceError, SimulationError
+from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
+from dmeda_ctrl.models.evaluate import BufferedFunction
+from dmeda_ctrl.models.integrators import rk4_step
+from dmeda_ctrl.models.monitor import (
+    MonitorOptions,
+    _probe_function,
+    divergence_monitor,
+    rk4_amplification,
+    stable_step,
+)
+from dmeda_ctrl.models.simulate import simulate
+
+LINE = r"diverged at t = [0-9.e+-]+ s: .+; try --dt [0-9.e+-]+ / --method cvodes"
+
+
+@pytest.mark.parametrize(
+    "kwargs, duration, dt, reason",
+    [
+        ({"options": ClosedLoopOptions(delay=0.1)}, 1.2, 1e-3, "away from the reference"),
+        ({}, 3.0, 1.0, "fixed-step RK4 is unstable"),
+        ({"velocity_controller": "ga-smc", "options": ClosedLoopOptions(delay=0.1)}, 1.5, 1e-3, "away from"),
+    ],
+)
+def test_diverging_runs_raise_one_line(kwargs, duration, dt, reason):
+    loop = closed_loop(**kwargs)
+    with pytest.raises(DivergenceError, match=LINE) as info:
+        simulate(loop, duration, dt)
+    err = info.value
+    assert reason in err.reason and err.t is not None and 0.0 <= err.t <= duration
+    assert "\n" not in str(err)
+
+
+def test_high_gains_rk4_garbage_is_caught_and_cvodes_disagrees():
+    """kv = kω = 10⁴ with a 5000 N·m limit: RK4 at 1 ms chatters (0.1–1 m of error), CVODES ~1e-5 m."""
+    cfg = dataclasses.replace(default_config(), dynamic=DynamicGains(kv=1e4, komega=1e4))
+    loop = closed_loop(cfg, options=ClosedLoopOptions(torque_limit=5000.0))
+    garbage = simulate(loop, 10.0, 1e-3, monitor=False)
+    exact = simulate(loop, 10.0, 1e-3, method="cvodes", rtol=1e-8, atol=1e-10)
+    assert garbage.metrics.position_error_max > 0.05  # the wrong number the monitor must refuse
+    assert exact.metrics.position_error_max < 1e-4  # the independent adaptive solver
+    with pytest.raises(DivergenceError, match="fixed-step RK4 is unstable at dt = 0.001 s") as info:
+        simulate(loop, 10.0, 1e-3)
+    assert info.value.t == 0.0
+    suggested = float(str(info.value).split("try --dt ")[1].split(" ")[0])
+    assert suggested < 1e-3 * 2.8 / 10.0  # dt·ρ = 10 must come inside the region (−2.78 on the axis)
+
+
+@pytest.mark.parametrize(
+    "kwargs, offset, dt",
+    [
+        ({}, 0.0, 1e-3),
+        ({"reference": "line"}, 0.5, 1e-3),
+        ({"reference": "line"}, 0.0, 5e-3),  # stiff friction at ω = 0: stable, accurate enough
+        ({"velocity_controller": "pso-ga-pid"}, 0.3, 1e-3),
+        ({"velocity_controller": "aco-nn"}, 0.3, 1e-3),
+        ({"velocity_controller": "ga-smc"}, 0.3, 1e-3),
+        ({"reference": "line", "disturbance_spec": "square"}, 0.0, 1e-3),
+        ({"options": ClosedLoopOptions(noise=0.2)}, 0.0, 1e-3),
+        (
+            {
+                "config": Config(dynamic=DynamicGains(kv=5.0, komega=5.0)),
+                "reference": "line",
+                "options": ClosedLoopOptions(delay=0.1, eso_input="applied"),
+            },
+            0.5,
+            1e-3,
+        ),
+    ],
+)
+def test_valid_runs_pass_the_monitor(kwargs, offset, dt):
+    loop = closed_loop(**kwargs)
+    res = simulate(loop, 12.0, dt, initial_offset=offset, seed=1)
+    mon = res.meta["monitor"]
+    assert mon["probes"] >= 2 and mon["max_step_error"] < 1e-2
+    assert res.metrics.position_error_max < 1.0
+
+
+def test_rk4_stability_boundary_matches_the_root_of_r_plus_one():
+    # on the negative real axis |R| = 1 where R(z) = −1: z⁴/24 + z³/6 + z²/2 + z + 2 = 0
+    roots = np.roots([1 / 24, 1 / 6, 1 / 2, 1, 2])
+    edge = float(min(r.real for r in roots if abs(r.imag) < 1e-9))
+    assert edge == pytest.approx(-2.785293563, abs=1e-8)
+    assert abs(rk4_amplification(edge)) == pytest.approx(1.0, abs=1e-12)
+    assert stable_step(1.0, np.array([-100.0])) == pytest.approx(-edge / 100.0, rel=1e-9)
+    assert stable_step(1e-3, np.array([-100.0, -5.0 + 2j])) == 1e-3  # already stable: unchanged
+    # imaginary axis: the region reaches ±2√2
+    assert abs(rk4_amplification(2j * math.sqrt(2))) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_step_doubling_estimates_the_true_one_step_error():
+    """16/15·(x_dt − x_dt/2,dt/2) against the exact step from CVODES (rtol 1e-12)."""
+    loop = closed_loop(reference="line")
+    dt, x0 = 5e-3, loop.x0(0.3)
+    probe = BufferedFunction(_probe_function(loop, dt, False))
+    probe.args[0][:] = x0
+    probe.args[2][:] = loop.p0
+    _jac, diff = probe()
+    one = np.asarray(rk4_step(loop.f_noisy, dt)(x0, 0.0, loop.p0, np.zeros(2))).ravel()
+    exact = simulate(loop, 2 * dt, dt, method="cvodes", x0=x0, rtol=1e-13, atol=1e-15, monitor=False).states[
+        1
+    ]
+    true_err = np.abs(one - exact)
+    estimate = np.abs(diff) * 16.0 / 15.0
+    big = true_err > 1e-3 * true_err.max()
+    assert np.all(estimate[big] < 2.0 * true_err[big]) and np.all(estimate[big] > 0.5 * true_err[big])
+
+
+def _synthetic_monitor(duration=20.0):
+    loop = closed_loop(reference="line")
+    return loop, divergence_monitor(loop, duration, None, method="external")
+
+
+def test_growth_and_non_finite_are_detected_in_chunks():
+    loop, mon = _synthetic_monitor()
+    t = np.arange(0.0, 20.0, 1e-2)
+    x = np.tile(loop.x0(), (t.size, 1))
+    x[:, 0] = 0.5 * t  # on the line
+    x[:, 3] = 0.5 + 1e-3 * np.exp(1.5 * t) * np.sin(40 * t)  # exponential speed oscillation
+    with pytest.raises(DivergenceError, match="exponential growth") as info:
+        for k in range(0, t.size, 50):
+            mon.check_chunk(t[k : k + 50], x[k : k + 50])
+    assert info.value.t < 10.0  # long before the bound (|v| > 15 m/s at t ≈ 6.6 s)
+    _, calm = _synthetic_monitor()
+    x[:, 3] = 0.5 + 0.3 * np.exp(-0.5 * t) * np.sin(40 * t)  # decaying: fine
+    for k in range(0, t.size, 50):
+        calm.check_chunk(t[k : k + 50], x[k : k + 50])
+    _, nan = _synthetic_monitor()
+    x[1234:, 6] = np.nan
+    with pytest.raises(DivergenceError, match="non-finite state") as info:
+        nan.check_chunk(t, x)
+    assert info.value.t == pytest.approx(t[1234])
+
+
+def test_check_sample_api_for_sample_by_sample_paths():
+    loop = closed_loop(reference="circle")
+    res = simulate(loop, 3.0, 1e-3, monitor=False)
+    mon = divergence_monitor(loop, 3.0, 1e-3, "rk4", options=MonitorOptions(max_probes=3))
+    mon.start(res.t[0], res.states[0])
+    for k in range(0, res.t.size, 7):
+        mon.check_sample(res.t[k], res.states[k])
+    assert 1 <= mon.summary()["probes"] <= 3
+    far = res.states[-1].copy()
+    far[0] += 1e3
+    with pytest.raises(DivergenceError, match="away from the reference"):
+        mon.check_sample(3.0, far)
+
+
+def test_cvodes_divergence_and_bounded_work():
+    loop = closed_loop(reference="line", options=ClosedLoopOptions(delay=0.1))  # K_f·T = 10: unstable
+    with pytest.raises(DivergenceError, match="adaptive solver diverges too"):
+        simulate(loop, 10.0, 1e-2, method="cvodes", initial_offset=0.5)
+    stiff = closed_loop(reference="line")
+    with pytest.raises(SimulationError, match="CVODES needed more than 3 steps"):
+        simulate(stiff, 1.0, 0.1, method="cvodes", max_steps=3, rtol=1e-12, atol=1e-14)
+    with pytest.raises(SimulationError, match=r"wall time \(limit 1e-06 s; set DMEDA_CVODES_WALL_TIME"):
+        simulate(stiff, 5.0, 1e-3, method="cvodes", wall_time=1e-6)
+
+
+def test_monitor_options_are_validated():
+    with pytest.raises(ValueError, match="growth_factor must be > 0"):
+        MonitorOptions(growth_factor=0.0)
+    with pytest.raises(ValueError, match="max_probes"):
+        MonitorOptions(max_probes=0)
