@@ -1,6 +1,6 @@
 """The divergence monitor: diverged or numerically invalid runs fail; valid runs pass.
 
-Cross-checks: the RK4 stability boundary against the root of R(z) = −1, the step-doubling
+Cross-checks: the RK4 stability boundary against the real root of R(z) = 1, the step-doubling
 estimate against the true one-step error (CVODES at tight tolerance), fixed-step garbage
 against CVODES, and bounded CVODES work.
 """
@@ -92,9 +92,9 @@ def test_valid_runs_pass_the_monitor(kwargs, offset, dt):
     assert res.metrics.position_error_max < 1.0
 
 
-def test_rk4_stability_boundary_matches_the_root_of_r_plus_one():
-    # on the negative real axis |R| = 1 where R(z) = −1: z⁴/24 + z³/6 + z²/2 + z + 2 = 0
-    roots = np.roots([1 / 24, 1 / 6, 1 / 2, 1, 2])
+def test_rk4_stability_boundary_matches_the_real_root_of_r_minus_one():
+    # R > 0 on the real axis: |R| = 1 where R(z) = 1, i.e. z (1 + z/2 + z²/6 + z³/24) = 0
+    roots = np.roots([1 / 24, 1 / 6, 1 / 2, 1])
     edge = float(min(r.real for r in roots if abs(r.imag) < 1e-9))
     assert edge == pytest.approx(-2.785293563, abs=1e-8)
     assert abs(rk4_amplification(edge)) == pytest.approx(1.0, abs=1e-12)

@@ -1,0 +1,152 @@
+"""Cached simulator, streaming metrics and batched runs.
+
+Cross-checks: the batch against a loop of single ``simulate`` calls (metrics to 1e-12,
+states bitwise), the streaming metrics against :func:`tracking_metrics` on whole series
+(1e-12, any chunking), the cached simulator against a rebuild.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dmeda_ctrl.errors import LimitError, ModelError
+from dmeda_ctrl.models import fixed_step
+from dmeda_ctrl.models.batch import METRIC_NAMES, parameter_matrix, simulate_batch
+from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
+from dmeda_ctrl.models.metrics import tracking_metrics
+from dmeda_ctrl.models.run_metrics import MetricsAccumulator
+from dmeda_ctrl.models.simulate import simulate
+
+
+def _rel(a: float, b: float) -> float:
+    return abs(a - b) / max(abs(b), 1e-300)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"reference": "line", "disturbance_spec": "square", "options": ClosedLoopOptions(noise=0.1)},
+        {"reference": "line", "options": ClosedLoopOptions(delay=0.01)},  # shift register (K_f·T = 1 < π/2)
+    ],
+)
+def test_batch_equals_a_loop_of_single_runs(kwargs):
+    loop = closed_loop(**kwargs)
+    sets = [
+        {"mass": 18.0},
+        {"mass": 22.0, "kv": 30.0},
+        {"eso_beta1": 4.0, "eso_beta2": 4.0},
+        {"friction_theta": 2.5},
+    ]
+    seeds = [3, 1, 4, 1]
+    batch = simulate_batch(
+        loop, sets, 11.0, 1e-3, seeds=seeds, initial_offset=0.2, trace_every=50, threads=2, runs_per_call=3
+    )
+    assert not batch.diverged.any() and len(batch) == 4
+    np.testing.assert_array_equal(batch.parameters, parameter_matrix(loop, sets))
+    for i, named in enumerate(sets):
+        single = simulate(loop, 11.0, 1e-3, p=loop.parameter_vector(named), seed=seeds[i], initial_offset=0.2)
+        ref = single.metrics.to_dict()
+        for name in METRIC_NAMES:
+            if ref[name] is not None:
+                assert _rel(batch.metrics[name][i], ref[name]) < 1e-12, name
+        np.testing.assert_array_equal(batch.traces["x"][i], single.states[::50, 0])  # same compiled code
+        np.testing.assert_allclose(batch.traces["position_error"][i], single.position_error[::50], rtol=1e-12)
+    assert batch.trace_times is not None and batch.trace_times[1] == pytest.approx(0.05)
+
+
+def test_a_diverged_run_is_marked_and_the_others_go_on():
+    loop = closed_loop(reference="line")
+    p = parameter_matrix(loop, [{}, {"kv": 3000.0, "komega": 3000.0}, {"mass": 25.0}])
+    batch = simulate_batch(loop, p, 3.0, 1e-3, threads=1)
+    assert batch.diverged.tolist() == [False, True, False]
+    assert "fixed-step RK4 is unstable" in batch.reasons[1] and batch.diverged_at[1] == 0.0
+    assert np.isnan(batch.metrics["position_error_max"][1])
+    assert np.isfinite(batch.metrics["position_error_max"][[0, 2]]).all()
+    rows = batch.rows()
+    assert rows[1]["diverged"] and rows[2]["mass"] == 25.0
+
+
+@pytest.mark.parametrize(
+    "parameters, kwargs, error, match",
+    [
+        (np.zeros((2, 3)), {}, ModelError, "parameters must be N x 18"),
+        ([{"mas": 20.0}], {}, ModelError, "did you mean 'mass'"),
+        (np.full((1, 18), np.nan), {}, ModelError, "not finite"),
+        (
+            [{}],
+            {"trace_every": 10, "trace_signals": ("xx",)},
+            ModelError,
+            "unknown trace signal 'xx'; did you mean 'x'",
+        ),
+        ([{}], {"dt": 2.0}, ModelError, "must be smaller than the duration"),
+    ],
+)
+def test_bad_batch_input(parameters, kwargs, error, match):
+    loop = closed_loop(reference="line")
+    with pytest.raises(error, match=match):
+        simulate_batch(loop, parameters, kwargs.pop("duration", 1.0), **kwargs)
+
+
+def test_batch_limits(monkeypatch):
+    loop = closed_loop(reference="line")
+    monkeypatch.setenv("DMEDA_MAX_BATCH", "2")
+    with pytest.raises(LimitError, match="a batch of 3 runs needs 3 runs.*DMEDA_MAX_BATCH"):
+        simulate_batch(loop, np.tile(loop.p0, (3, 1)), 1.0)
+    with pytest.raises(ModelError, match="one seed per run"):
+        simulate_batch(
+            closed_loop(reference="line", options=ClosedLoopOptions(noise=0.1)),
+            [{}, {}],
+            1.0,
+            seeds=[1, 2, 3],
+        )
+
+
+@pytest.mark.parametrize("offset, spec", [(0.3, "square"), (-0.2, "constant"), (0.0, "none")])
+def test_streaming_metrics_equal_tracking_metrics(offset, spec):
+    loop = closed_loop(reference="line", disturbance_spec=spec)
+    res = simulate(loop, 120.0, 2e-3, initial_offset=offset)
+    edges = loop.disturbance.profile.edges_until(res.t[-1])
+    ref = tracking_metrics(
+        res.t, res.states[:, :5], res.refs, z2=res.z2, xt=res.xt, edges=edges, commands=res.commands
+    ).to_dict()
+    for parts in (1, 3, 97, 4000):
+        acc = MetricsAccumulator(res.t[0], edges)
+        for idx in np.array_split(np.arange(res.t.size), parts):
+            acc.add(
+                res.t[idx],
+                res.states[idx],
+                res.refs[idx],
+                res.errors[idx],
+                res.z2[idx],
+                res.xt[idx],
+                res.commands[idx],
+            )
+        got = acc.result().to_dict()
+        for name, value in ref.items():
+            assert (got[name] is None) == (value is None), name
+            if value is not None:
+                assert _rel(got[name], value) < 1e-12 or abs(got[name] - value) < 1e-300, (parts, name)
+    assert _rel(res.metrics.itae_position, ref["itae_position"]) < 1e-12  # what simulate reports
+
+
+def test_simulator_is_cached_by_identity_and_content(monkeypatch):
+    a = closed_loop(reference="circle")
+    b = closed_loop(reference="circle")  # a second object with the same content
+    sim = fixed_step.fixed_step_simulator(a, 1e-3)
+    assert fixed_step.fixed_step_simulator(a, 1e-3) is sim
+    assert fixed_step.fixed_step_simulator(b, 1e-3) is sim
+    assert fixed_step.fixed_step_simulator(a, 2e-3) is not sim
+    assert fixed_step.fixed_step_simulator(a, 1e-3, delay_method="pade") is not sim
+
+    def no_rebuild(*args, **kwargs):
+        raise AssertionError("the chunk was rebuilt")
+
+    monkeypatch.setattr(fixed_step, "_build_chunk", no_rebuild)
+    first = simulate(a, 2.0, 1e-3)
+    again = simulate(b, 2.0, 1e-3)
+    np.testing.assert_array_equal(first.states, again.states)
+    fixed_step.clear_cache()  # a new process: found on disk by recipe, still no rebuild
+    loaded = simulate(a, 2.0, 1e-3)
+    np.testing.assert_array_equal(first.states, loaded.states)
+    assert loaded.meta["compiled"] is True

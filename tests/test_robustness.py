@@ -1,0 +1,168 @@
+"""Robustness study: distributions by name, reproducible designs, identical results across
+executors (serial, thread, process, dask LocalCluster), bounded memory, worst-case search."""
+
+from __future__ import annotations
+
+import json
+import math
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from dmeda_ctrl.analysis.robustness import (
+    Distribution,
+    LoopSpec,
+    parse_distribution,
+    parse_distributions,
+    robustness_study,
+    sample_parameters,
+    worst_case_search,
+)
+from dmeda_ctrl.errors import ConfigError
+from dmeda_ctrl.models.closed_loop import closed_loop
+
+SPECS = ["mass=normal(20,2)", "friction_theta=uniform(1.5,2.5)", "disturbance_x=scale(0.8,1.2)"]
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("mass=nromal(20,2)", "unknown distribution 'nromal'; did you mean 'normal'"),
+        ("mass=normal(20)", "normal takes 2 arguments"),
+        ("mass=uniform(3,1)", "low must be < high"),
+        ("mass=normal(20,-1)", "std must be > 0"),
+        ("mass=loguniform(0,1)", "low must be > 0"),
+        ("mass=normal(20,abc)", "must be numbers"),
+        ("mass", "must look like NAME=KIND"),
+        ("mass=normal(20,inf)", "std must be finite"),
+    ],
+)
+def test_bad_distributions_are_one_line_errors(text, match):
+    with pytest.raises(ConfigError, match=match) as info:
+        parse_distribution(text)
+    assert "\n" not in str(info.value)
+
+
+def test_parameter_names_are_checked_with_did_you_mean():
+    loop = closed_loop()
+    with pytest.raises(ConfigError, match="unknown parameter 'mas'; did you mean 'mass'"):
+        parse_distributions(["mas=normal(20,2)"], loop)
+    with pytest.raises(ConfigError, match="given twice"):
+        parse_distributions(["mass=normal(20,2)", "mass=uniform(1,2)"], loop)
+    with pytest.raises(ConfigError, match="unknown sampling 'lhd'; did you mean 'lhs'"):
+        sample_parameters(loop, parse_distributions(SPECS), 4, "lhd", 0)
+
+
+def test_designs_follow_their_distributions():
+    loop = closed_loop()
+    dists = parse_distributions(SPECS, loop)
+    for sampling in ("lhs", "sobol", "random"):
+        p = sample_parameters(loop, dists, 512, sampling, 7)
+        mass = p[:, loop.parameters.index("mass")]
+        fr = p[:, loop.parameters.index("friction_theta")]
+        dx = p[:, loop.parameters.index("disturbance_x")] / loop.p0[loop.parameters.index("disturbance_x")]
+        assert abs(mass.mean() - 20) < 0.3 and abs(mass.std() - 2) < 0.3  # 512 samples: a few σ/√n
+        assert fr.min() >= 1.5 and fr.max() <= 2.5 and dx.min() >= 0.8 and dx.max() <= 1.2
+        others = np.delete(p, [loop.parameters.index(n) for n in dists], axis=1)
+        np.testing.assert_array_equal(
+            others, np.delete(np.tile(loop.p0, (512, 1)), [loop.parameters.index(n) for n in dists], axis=1)
+        )
+    lhs = sample_parameters(loop, {"friction_theta": Distribution("uniform", 0.0, 1.0)}, 10, "lhs", 3)
+    u = np.sort(lhs[:, loop.parameters.index("friction_theta")])
+    assert np.all(np.floor(u * 10) == np.arange(10))  # one sample per stratum
+    np.testing.assert_array_equal(
+        sample_parameters(loop, dists, 8, "lhs", 5), sample_parameters(loop, dists, 8, "lhs", 5)
+    )
+    assert not np.array_equal(
+        sample_parameters(loop, dists, 8, "lhs", 5), sample_parameters(loop, dists, 8, "lhs", 6)
+    )
+
+
+def _study(executor, **kwargs):
+    return robustness_study(
+        LoopSpec(), SPECS, runs=6, duration=1.0, seed=11, executor=executor, task_runs=2, **kwargs
+    )
+
+
+def test_results_identical_across_executors():
+    base = _study("serial")
+    assert not base.batch.diverged.any()
+    for executor in ("thread", "process"):
+        other = _study(executor, workers=2)
+        np.testing.assert_array_equal(other.batch.parameters, base.batch.parameters)
+        for name, values in base.batch.metrics.items():
+            np.testing.assert_array_equal(other.batch.metrics[name], values, err_msg=f"{executor} {name}")
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster, distributed.Client(cluster) as client:
+        dask = _study("dask", scheduler=client)
+    for name, values in base.batch.metrics.items():
+        np.testing.assert_array_equal(dask.batch.metrics[name], values, err_msg=f"dask {name}")
+
+
+def test_a_1000_run_sweep_keeps_memory_bounded():
+    spec = LoopSpec(reference="line")
+    spec.build()
+    robustness_study(spec, SPECS[:1], runs=2, duration=0.5, seed=0)  # compile outside the measurement
+    tracemalloc.start()
+    res = robustness_study(spec, SPECS[:1], runs=1000, duration=0.5, seed=0, task_runs=100)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    every_sample = 1000 * 501 * (9 + 7 + 2 + 2 + 2 + 3) * 8  # all samples of all runs: 100 MB
+    assert len(res.batch) == 1000 and not res.batch.diverged.any()
+    assert peak < 30e6 < every_sample  # buffers of one group of runs, metrics per run
+    assert res.batch.traces == {}  # no traces unless asked
+    summary = res.summary()
+    json.dumps(summary)
+    assert summary["runs"] == 1000 and summary["metrics"]["position_error_max"]["n"] == 1000
+
+
+def test_summary_lists_diverged_runs_with_their_parameters():
+    res = robustness_study(
+        LoopSpec(reference="line"), ["kv=loguniform(10,4000)"], runs=12, duration=1.0, seed=2
+    )
+    s = res.summary()
+    kv = res.batch.parameters[:, res.batch.parameter_names.index("kv")]
+    assert s["diverged"] == int(np.sum(kv * 1e-3 > 2.785)) > 0  # RK4 unstable exactly beyond dt·kv = 2.785
+    for d in s["diverged_runs"]:
+        assert d["parameters"]["kv"] * 1e-3 > 2.785 and "diverged at t =" in d["reason"]
+    m = s["metrics"]["position_error_max"]
+    assert m["n"] == 12 - s["diverged"] and m["p50"] <= m["p95"] <= m["max"]
+    assert s["diverged_share"] == pytest.approx(s["diverged"] / 12)
+
+
+def test_worst_case_search_finds_the_largest_disturbance():
+    """The position error grows with the disturbance: the worst case sits at the box's top."""
+    spec = LoopSpec(reference="line")
+    dists = parse_distributions(["disturbance_x=scale(0.2,3.0)"])
+    worst = worst_case_search(spec, dists, "position_error_max", evaluations=24, duration=2.0, seed=1)
+    nominal = spec.build().p0[spec.build().parameters.index("disturbance_x")]
+    sweep = robustness_study(spec, ["disturbance_x=scale(0.2,3.0)"], runs=8, duration=2.0, seed=3)
+    assert not worst.diverged and math.isfinite(worst.value)
+    assert worst.value >= sweep.batch.metric("position_error_max").max() * 0.98
+    assert worst.parameters["disturbance_x"] > 0.8 * 3.0 * nominal
+    with pytest.raises(ConfigError, match="unknown metric 'position_eror_max'; did you mean"):
+        worst_case_search(spec, dists, "position_eror_max", evaluations=2, duration=1.0)
+
+
+def test_study_output_folder(tmp_path):
+    from dmeda_ctrl.analysis.robustness_report import write_study
+
+    spec = LoopSpec()
+    res = robustness_study(spec, SPECS, runs=5, duration=2.0, seed=4)
+    files = write_study(tmp_path, spec, res, worst=2)
+    assert set(files) == {
+        "runs.csv",
+        "summary.json",
+        "histograms.png",
+        "scatter.png",
+        "worst.png",
+        "index.html",
+    }
+    rows = (tmp_path / "runs.csv").read_text().splitlines()
+    assert len(rows) == 6 and rows[0].startswith("run,mass,friction_theta,disturbance_x,position_error_max")
+    html = (tmp_path / "index.html").read_text()
+    assert "data:image/png;base64," in html and "http" not in html.split("<body>")[1]
+    assert json.loads((tmp_path / "summary.json").read_text())["runs"] == 5
