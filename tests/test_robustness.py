@@ -94,9 +94,12 @@ def test_results_identical_across_executors():
         for name, values in base.batch.metrics.items():
             np.testing.assert_array_equal(other.batch.metrics[name], values, err_msg=f"{executor} {name}")
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(
-        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster, distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         dask = _study("dask", scheduler=client)
     for name, values in base.batch.metrics.items():
         np.testing.assert_array_equal(dask.batch.metrics[name], values, err_msg=f"dask {name}")
@@ -121,16 +124,18 @@ def test_a_1000_run_sweep_keeps_memory_bounded():
 
 def test_summary_lists_diverged_runs_with_their_parameters():
     res = robustness_study(
-        LoopSpec(reference="line"), ["kv=loguniform(10,4000)"], runs=12, duration=1.0, seed=2
+        LoopSpec(reference="line"), ["kv=loguniform(10,10000)"], runs=16, duration=1.0, seed=2
     )
     s = res.summary()
     kv = res.batch.parameters[:, res.batch.parameter_names.index("kv")]
-    assert s["diverged"] == int(np.sum(kv * 1e-3 > 2.785)) > 0  # RK4 unstable exactly beyond dt·kv = 2.785
+    # the velocity-loop pole −kv leaves the RK4 region (−2.785/dt) near kv = 2785 at dt = 1 ms
+    assert res.batch.diverged[kv > 3000].all() and not res.batch.diverged[kv < 2500].any()
+    assert s["diverged"] == int(res.batch.diverged.sum()) > 0
     for d in s["diverged_runs"]:
-        assert d["parameters"]["kv"] * 1e-3 > 2.785 and "diverged at t =" in d["reason"]
+        assert d["parameters"]["kv"] > 2500 and "diverged at t =" in d["reason"]
     m = s["metrics"]["position_error_max"]
-    assert m["n"] == 12 - s["diverged"] and m["p50"] <= m["p95"] <= m["max"]
-    assert s["diverged_share"] == pytest.approx(s["diverged"] / 12)
+    assert m["n"] == 16 - s["diverged"] and m["p50"] <= m["p95"] <= m["max"]
+    assert s["diverged_share"] == pytest.approx(s["diverged"] / 16)
 
 
 def test_worst_case_search_finds_the_largest_disturbance():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -41,6 +42,7 @@ def test_track_json_report(cli):
     data = json.loads(lines[0])
     for key in KEYS:
         assert isinstance(data[key], float)
+    assert data["diverged"] is False
     assert data["position_error_max"] == pytest.approx(0.3, abs=1e-9)
     assert data["steady_position_error_max"] < 0.10
     assert data["eso_beta1"] == 160.0 and data["eso_beta2"] == 110.0 and data["controller"] == "dme-da"
@@ -100,6 +102,54 @@ def test_track_text_output_with_noise_and_delay(cli):
 def test_track_unstable_delay_fails_with_exit_1(cli):
     proc = cli("track", "--reference", "line", "--duration", "5", "--delay", "0.1")
     assert proc.returncode == 1 and "diverged" in proc.stderr
+
+
+LINE = re.compile(
+    r"^dmeda track: error: diverged at t = [0-9.e+-]+ s: .+; try --dt [0-9.e+-]+ / --method cvodes$"
+)
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--duration", "1.2", "--delay", "0.1"],
+        ["--duration", "3", "--dt", "1"],
+        ["--controller", "ga-smc", "--delay", "0.1", "--duration", "1.5"],
+        ["--duration", "3", "--torque-limit", "5000", "--config", "HIGH_GAINS"],
+    ],
+)
+def test_track_divergence_exits_1_with_json_and_no_files(cli, tmp_path, args):
+    """Runs that exited 0 with garbage (9e8 m, 6e151 m, ...) before the divergence monitor."""
+    high = tmp_path / "high.toml"
+    high.write_text("[dynamic]\nkv = 10000.0\nkomega = 10000.0\n")
+    args = [str(high) if a == "HIGH_GAINS" else a for a in args]
+    png, csv = tmp_path / "t.png", tmp_path / "t.csv"
+    proc = cli("track", *args, "--plot", str(png), "--csv", str(csv), "--json")
+    assert proc.returncode == 1
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and LINE.match(err[0]), proc.stderr
+    data = json.loads(proc.stdout)
+    assert data["diverged"] is True and data["reason"] and data["diverged_at_s"] >= 0.0
+    assert data["error"] in err[0]
+    assert not png.exists() and not csv.exists()
+    text = cli("track", *args)
+    assert text.returncode == 1 and text.stdout == "" and LINE.match(text.stderr.strip())
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--duration", "2", "--delay", "3"], "the delay (3 s) must be shorter than the duration (2 s)"),
+        (["--duration", "2", "--dt", "2"], "dt (2 s) must be smaller than the duration (2 s)"),
+        (["--duration", "2", "--dt", "0"], "--dt must be > 0"),
+        (["--duration", "1e7"], "DMEDA_MAX_SAMPLES"),
+    ],
+)
+def test_track_bad_time_settings_exit_2_before_any_work(cli, args, message):
+    proc = cli("track", *args, "--json")
+    err = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(err) == 1 and message in err[0], proc.stderr
+    assert proc.stdout == ""
 
 
 def _bad_file(tmp_path, name, **changes):
