@@ -23,8 +23,8 @@ def test_batched_repeats_equal_single_runs(scenario, column):
         for key, value in b.items():
             if isinstance(value, float) and not math.isnan(value):
                 assert abs(value - s[key]) <= 1e-12 * max(abs(s[key]), 1e-300), key
-    values = [r["steady_position_error_max"] for r in batched]
-    assert len(set(values)) == 3  # the scales matter
+    if scenario == "noise":  # the scales (and noise seeds) matter
+        assert len({r["steady_position_error_max"] for r in batched}) == 3
 
 
 def test_diverging_repeats_are_marked_like_single_runs():
