@@ -10,6 +10,7 @@ observer       ESO gain study (closed forms + python-control), recommendation
 observer_sim   time-domain side of the study (square wave, friction limit cycle, noise)
 frequency      frequency responses and the report's figures
 report         the self-contained HTML report and the demo stage
+robustness     Monte Carlo robustness studies and worst-case search (``dmeda sweep``)
 
 The most used functions are importable from here (loaded lazily, so importing
 ``dmeda_ctrl.bench`` does not pull in python-control). ``linearise`` and
@@ -35,6 +36,9 @@ _EXPORTS = {
     "recommend_bandwidth": "observer",
     "ObserverAnalysis": "observer",
     "write_report": "report",
+    "robustness_study": "robustness",
+    "worst_case_search": "robustness",
+    "LoopSpec": "robustness",
 }
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

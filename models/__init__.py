@@ -13,7 +13,11 @@ baselines    the paper's baselines PSO-GA-PID, ACO-NN, GA-SMC
 dme_da       DME-DA dynamic (velocity) controller with ESO compensation (paper Eq. 13)
 closed_loop  plant + ESO + controllers assembled into named CasADi Functions
 simulate     compiled fixed-step RK4 and CVODES simulation, SimulationResult
+fixed_step   the cached compiled chunk simulator (states and outputs recorded per step)
+monitor      the divergence / validity monitor of every simulation path
+batch        many parameter sets of one closed loop (CasADi map over threads)
 results      SimulationResult and its assembly (outputs, metrics, columns)
+run_metrics  tracking metrics accumulated chunk by chunk
 integrators  the one RK4 step (symbolic and numeric)
 evaluate     zero-copy CasADi evaluation on NumPy buffers
 compiled     C code generation + cached compilation of CasADi Functions
@@ -113,11 +117,27 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "OUTPUT_NAMES",
         "pade_delay",
     ),
-    "simulate": ("FixedStepSimulator", "fixed_step_simulator"),
-    "results": ("SimulationResult", "assemble_result", "output_function", "evaluate_outputs"),
+    "simulate": ("check_run",),
+    "fixed_step": ("FixedStepSimulator", "fixed_step_simulator", "loop_digest", "clear_cache"),
+    "monitor": (
+        "MonitorOptions",
+        "DivergenceBounds",
+        "DivergenceMonitor",
+        "divergence_monitor",
+        "rk4_amplification",
+    ),
+    "batch": ("BatchResult", "simulate_batch", "parameter_matrix"),
+    "run_metrics": ("MetricsAccumulator",),
+    "results": (
+        "SimulationResult",
+        "assemble_result",
+        "record_result",
+        "output_function",
+        "evaluate_outputs",
+    ),
     "integrators": ("END_FRACTION", "rk4_expr", "rk4_step", "rk4_numeric"),
     "evaluate": ("call_into", "BufferedFunction"),
-    "compiled": ("CompiledFunction", "compile_function", "cache_dir", "DEFAULT_FLAGS"),
+    "compiled": ("CompiledFunction", "compile_function", "compile_cached", "cache_dir", "DEFAULT_FLAGS"),
     "benchmark": ("speed_benchmark", "numpy_closed_loop_rhs", "PaperLoopConstants"),
 }
 

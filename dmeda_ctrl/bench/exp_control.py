@@ -49,7 +49,17 @@ def _raw(rows: list[dict]) -> list[dict]:
 
 
 def fig9(ctx: BenchContext) -> ExperimentResult:
-    """Fig. 9: straight line (0.5 m initial lateral offset) and circle, every controller."""
+    """Fig. 9: straight line (0.5 m initial lateral offset) and circle, every controller.
+
+    Parameters
+    ----------
+    ctx : BenchContext
+        The bench settings (quick mode, seed, executor, output folder).
+
+    Returns
+    -------
+    ExperimentResult
+    """
     runs = _figure_runs(ctx, ("fig9_line", "fig9_circle"), "fig9", 10)
     by = {(r["scenario"], r["controller"]): r for r in runs}
     rows = []
@@ -105,7 +115,17 @@ def fig9(ctx: BenchContext) -> ExperimentResult:
 
 
 def fig10(ctx: BenchContext) -> ExperimentResult:
-    """Fig. 10: ±10 m/s² square wave (period 100 s, 300 s) on the v channel; estimate vs x_t."""
+    """Fig. 10: ±10 m/s² square wave (period 100 s, 300 s) on the v channel; estimate vs x_t.
+
+    Parameters
+    ----------
+    ctx : BenchContext
+        The bench settings (quick mode, seed, executor, output folder).
+
+    Returns
+    -------
+    ExperimentResult
+    """
     runs = _figure_runs(ctx, ("fig10_square",), "fig10", 50)
     rows = []
     for r in runs:
@@ -156,7 +176,17 @@ _ESTIMATE = {
 
 
 def fig11(ctx: BenchContext) -> ExperimentResult:
-    """Fig. 11: v and ω tracking from rest on the circle (0.3 m initial offset)."""
+    """Fig. 11: v and ω tracking from rest on the circle (0.3 m initial offset).
+
+    Parameters
+    ----------
+    ctx : BenchContext
+        The bench settings (quick mode, seed, executor, output folder).
+
+    Returns
+    -------
+    ExperimentResult
+    """
     runs = _figure_runs(ctx, ("fig11_velocity",), "fig11", 10)
     rows = []
     for r in runs:
@@ -203,7 +233,21 @@ CONTROL_ROWS = {
 
 
 def table2_control(ctx: BenchContext) -> tuple[list[dict], list[dict], list[str]]:
-    """Table 2 control rows: (table rows, raw rows, notes)."""
+    """Table 2 control rows: (table rows, raw rows, notes).
+
+    Each (row, controller) is one task whose repeats run as one
+    :func:`~dmeda_ctrl.models.batch.simulate_batch` (:func:`~.control.control_repeats`).
+
+    Parameters
+    ----------
+    ctx : BenchContext
+        The bench settings (repeats, seed, executor).
+
+    Returns
+    -------
+    tuple
+        ``(rows, raw, notes)``.
+    """
     n = ctx.repeats()
     tasks = []
     for key, (scenario, _, _) in CONTROL_ROWS.items():
