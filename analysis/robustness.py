@@ -447,7 +447,7 @@ def _batch_task(
         settings["duration"],
         settings["dt"],
         initial_offset=settings["initial_offset"],
-        seeds=list(seeds) if noisy else None,
+        seeds=[int(s) for s in seeds if s is not None] if noisy else None,
         threads=settings["threads"],
         runs_per_call=settings.get("runs_per_call"),
     )
@@ -586,7 +586,7 @@ def robustness_study(
     w, size = _check_run_options(executor, workers, task_runs)
     gen = make_rng(seed)
     params = sample_parameters(loop, dists, runs, sampling, gen)
-    seeds = [int(s) for s in gen.integers(0, 2**32, size=runs)]
+    seeds: list[int | None] = [int(s) for s in gen.integers(0, 2**32, size=runs)]
     settings = {"duration": duration, "dt": dt, "initial_offset": initial_offset, "threads": threads}
     start = time.perf_counter()
     batch = _evaluate(

@@ -30,7 +30,7 @@ from dmeda_ctrl.options import require_int
 from dmeda_ctrl.rng import make_rng
 
 from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
-from .fixed_step import FixedStepSimulator, fixed_step_simulator, initial_state
+from .fixed_step import FixedStepSimulator, fixed_step_simulator, initial_state, point
 from .metrics import TrackingMetrics
 from .monitor import DivergenceMonitor, MonitorOptions, divergence_monitor
 from .run_metrics import MetricsAccumulator
@@ -163,7 +163,7 @@ def _seeds(seeds: Any, n: int, noisy: bool) -> list[int | None]:
     if seeds is None or isinstance(seeds, (int, np.integer)):
         base = make_rng(None if seeds is None else int(seeds)).integers(0, 2**32, size=n)
         return [int(s) for s in base]
-    out = [int(s) for s in seeds]
+    out: list[int | None] = [int(s) for s in seeds]
     if len(out) != n:
         raise ModelError(f"seeds must give one seed per run ({n}), got {len(out)}")
     return out
@@ -231,11 +231,11 @@ class _Group:
     def call(self, times: np.ndarray) -> None:
         b = self.buf
         for i, a in enumerate((self.x, times, self.p, self.noise)):
-            b.set_arg(i, memoryview(a))
-        b.set_res(0, memoryview(self.x_next))
+            point(b.set_arg, i, a)
+        point(b.set_res, 0, self.x_next)
         for i, r in enumerate(self.rec.values()):
-            b.set_res(i + 1, memoryview(r))
-        b.set_res(len(self.rec) + 1, memoryview(self.extremes))
+            point(b.set_res, i + 1, r)
+        point(b.set_res, len(self.rec) + 1, self.extremes)
         self.evaluate()
         self.x, self.x_next = self.x_next, self.x
 

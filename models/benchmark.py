@@ -242,7 +242,11 @@ def _batch_times(loop: Any, duration: float, dt: float, runs: int, single_s: flo
     p[:, loop.parameters.index("mass")] *= np.linspace(0.9, 1.1, runs)
     out: dict[str, Any] = {"batch_runs": runs, "single_runs_per_s": 1.0 / single_s}
     for threads in (1, 2):
-        wall, _, _ = _best(lambda n=threads: simulate_batch(loop, p, duration, dt, threads=n), 2)
+
+        def batch(n: int = threads) -> Any:
+            return simulate_batch(loop, p, duration, dt, threads=n)
+
+        wall, _, _ = _best(batch, 2)
         out[f"batch_{threads}_thread_runs_per_s"] = runs / wall
         out[f"batch_{threads}_thread_runs_per_s_per_core"] = runs / wall / threads
     out["batch_2_threads_over_single"] = out["batch_2_thread_runs_per_s"] * single_s
@@ -365,7 +369,7 @@ def speed_benchmark(
     if batch_runs > 0:
         out.update(_batch_times(loop, duration, dt, 4 if quick else batch_runs, sim["simulate_s"]))
     out.update(_references(loop, config, duration, dt, quick, states, sim["integration_s"]))
-    out["casadi_version"] = ca.__version__
+    out["casadi_version"] = str(getattr(ca, "__version__", "unknown"))
     out["note"] = (
         "wall-clock minima (and CPU minima) on a possibly shared machine; shares are CPU-time ratios to the "
         "integration alone; re-run with dmeda bench speed"

@@ -37,6 +37,7 @@ from dmeda_ctrl.errors import ModelError
 
 __all__ = ["CompiledFunction", "compile_function", "compile_cached", "cache_dir", "DEFAULT_FLAGS"]
 
+_CASADI_VERSION = str(getattr(ca, "__version__", "unknown"))
 #: Default compiler flags.
 DEFAULT_FLAGS = ("-O2",)
 
@@ -164,7 +165,7 @@ def compile_function(
         return _fallback(f, "no C compiler found", start)
     name = f.name()
     code = _code(f)
-    key = hashlib.sha256("\0".join([code, cc, *flags, ca.__version__]).encode()).hexdigest()[:24]
+    key = hashlib.sha256("\0".join([code, cc, *flags, _CASADI_VERSION]).encode()).hexdigest()[:24]
     folder = Path(directory) if directory is not None else cache_dir()
     target = folder / f"{name}_{key}.so"
     cached = target.is_file()
@@ -208,7 +209,7 @@ def compile_cached(
     cc = _compiler()
     if cc is None:
         return _fallback(build(), "no C compiler found", start)
-    key = hashlib.sha256("\0".join([recipe, cc, *flags, ca.__version__]).encode()).hexdigest()[:24]
+    key = hashlib.sha256("\0".join([recipe, cc, *flags, _CASADI_VERSION]).encode()).hexdigest()[:24]
     folder = Path(directory) if directory is not None else cache_dir()
     target = folder / f"{name}_r{key}.so"
     if target.is_file():

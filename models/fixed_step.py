@@ -56,6 +56,7 @@ __all__ = [
     "initial_state",
     "integrate",
     "clear_cache",
+    "point",
     "DELAY_METHODS",
     "DEFAULT_STEPS_PER_CHUNK",
 ]
@@ -74,6 +75,21 @@ _CACHE_SIZE = 32
 _SIMULATORS: OrderedDict[tuple[Any, ...], FixedStepSimulator] = OrderedDict()
 _DIGESTS: weakref.WeakKeyDictionary[ClosedLoop, str] = weakref.WeakKeyDictionary()
 _LOCK = threading.Lock()
+
+
+def point(setter: Callable[..., Any], i: int, array: np.ndarray) -> None:
+    """Point argument / result *i* of a ``Function.buffer()`` at the contiguous *array* (no copy).
+
+    Parameters
+    ----------
+    setter : callable
+        ``buffer.set_arg`` or ``buffer.set_res``.
+    i : int
+        Index of the argument or result.
+    array : ndarray
+        Contiguous float64 data (kept alive by the caller until the evaluation).
+    """
+    setter(i, memoryview(array))  # type: ignore[arg-type]
 
 
 def _source_digest() -> str:
@@ -249,7 +265,7 @@ def _record_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
         x_next = ca.vertcat(xk_next, buf[w:], fresh)
         groups = dict(zip(CLOSED_LOOP_OUTPUTS.groups, loop.core_outputs(xk, t, p, noise, applied)))
     names = ["states"] + (["applied"] if n_shift else []) + list(_recorded_outputs(loop, n_shift))
-    values = {
+    values: dict[str, Any] = {
         "states": xk if n_shift else x,
         "applied": buf[0 : loop.delay_width] if n_shift else None,
         **groups,
@@ -500,20 +516,20 @@ def integrate(
     n_steps = n_samples - 1
     extremes = np.zeros((3, sim.n_record))
     buf, evaluate = sim.chunk.buffer()  # one buffer, re-pointed per chunk (zero copy)
-    buf.set_arg(2, memoryview(p))
-    buf.set_arg(3, memoryview(nz))
+    point(buf.set_arg, 2, p)
+    point(buf.set_arg, 3, nz)
     for c in range(n_chunks):
         k0 = c * m
         if noise is not None:
             valid = max(0, min(m, n_steps - k0))
             nz[:valid] = noise[1].uniform(-noise[0], noise[0], size=(valid, 2))
             nz[valid:] = 0.0
-        buf.set_arg(0, memoryview(x))
-        buf.set_arg(1, memoryview(times[k0 : k0 + m]))
-        buf.set_res(0, memoryview(x_next))
+        point(buf.set_arg, 0, x)
+        point(buf.set_arg, 1, times[k0 : k0 + m])
+        point(buf.set_res, 0, x_next)
         for i, b in enumerate(buffers):
-            buf.set_res(i + 1, memoryview(b[k0 : k0 + m]))
-        buf.set_res(len(buffers) + 1, memoryview(extremes))
+            point(buf.set_res, i + 1, b[k0 : k0 + m])
+        point(buf.set_res, len(buffers) + 1, extremes)
         evaluate()
         x, x_next = x_next, x
         if on_chunk is not None:

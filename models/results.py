@@ -128,7 +128,7 @@ class SimulationResult:
         -------
         dict
         """
-        out = dict(self.metrics.to_dict())
+        out: dict[str, Any] = dict(self.metrics.to_dict())
         out["meta"] = dict(self.meta)
         if series:
             out["series"] = dict(self.columns().items())

@@ -117,6 +117,7 @@ def _loop(column: str, reference: str, disturbance: str, noise: float, delay: fl
     from dmeda_ctrl.models.simulate import fixed_step_simulator
 
     config = _config(column, delay_aware)
+    ctrl: Any
     if column.startswith("dme-da"):
         ctrl = "dme-da"
     else:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -276,7 +277,7 @@ def table2_control(ctx: BenchContext) -> tuple[list[dict], list[dict], list[str]
         paper_key = "delay_overshoot" if key.startswith("delay") else key
         for c in CONTROLLER_COLUMNS:
             m, s, cnt = mean_std(values[c])
-            pm = pv.TABLE2[paper_key]["values"][_PAPER_COL[c]]
+            pm: Any = pv.TABLE2[paper_key]["values"][_PAPER_COL[c]]  # type: ignore[index]
             p = None if c == "dme-da" else wilcoxon_p(values[c], values["dme-da"])
             rows.append(
                 {

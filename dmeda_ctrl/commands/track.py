@@ -14,6 +14,7 @@ import dataclasses
 import math
 import sys
 import time
+from typing import Any
 
 from ..errors import ConfigError
 
@@ -275,7 +276,7 @@ def run(args: argparse.Namespace) -> int:
             emit(args, failed)
         sys.stderr.write(f"dmeda track: error: {exc}\n")
         return 1
-    payload = dict(result.metrics.to_dict())
+    payload: dict[str, Any] = dict(result.metrics.to_dict())
     payload.update(_controller_estimate_metrics(loop, result))
     payload.update(
         settings, diverged=False, delay=result.meta.get("delay", 0.0), compiled=result.meta.get("compiled")
