@@ -26,23 +26,24 @@ from __future__ import annotations
 
 import difflib
 import math
-import re
 import threading
 import time
 from collections.abc import Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from dmeda_ctrl.config import Config, default_config
-from dmeda_ctrl.errors import AnalysisError, ConfigError
+from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.models.batch import METRIC_NAMES, BatchResult, simulate_batch
 from dmeda_ctrl.models.closed_loop import ClosedLoop, ClosedLoopOptions, closed_loop
 from dmeda_ctrl.options import require_int, require_positive
 from dmeda_ctrl.rng import make_rng
+
+from .distributions import DISTRIBUTIONS, Distribution, parse_distribution, parse_distribution_list
+from .robustness_tasks import EXECUTORS, check_executor, evaluate_study
 
 __all__ = [
     "DISTRIBUTIONS",
@@ -60,135 +61,16 @@ __all__ = [
     "sweep_benchmark",
 ]
 
-#: Distribution kinds and their arguments.
-DISTRIBUTIONS = {
-    "normal": ("mean", "std"),
-    "uniform": ("low", "high"),
-    "scale": ("low", "high"),
-    "loguniform": ("low", "high"),
-}
 SAMPLINGS = ("lhs", "sobol", "random")
-EXECUTORS = ("serial", "thread", "process", "dask")
-_SPEC = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*([A-Za-z_]+)\s*\(([^()]*)\)\s*$")
-
-
-@dataclass(frozen=True)
-class Distribution:
-    """One parameter's distribution.
-
-    Parameters
-    ----------
-    kind : str
-        A key of :data:`DISTRIBUTIONS`.
-    a, b : float
-        Its two arguments (mean/std, or low/high; ``scale``: factors on the nominal value).
-    """
-
-    kind: str
-    a: float
-    b: float
-
-    def __post_init__(self) -> None:
-        if self.kind not in DISTRIBUTIONS:
-            close = difflib.get_close_matches(self.kind, list(DISTRIBUTIONS), n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ConfigError(f"unknown distribution {self.kind!r}{hint} valid: {', '.join(DISTRIBUTIONS)}")
-        for name, v in zip(DISTRIBUTIONS[self.kind], (self.a, self.b)):
-            if not math.isfinite(v):
-                raise ConfigError(f"{self.kind}: {name} must be finite, got {v!r}")
-        if self.kind == "normal" and not self.b > 0:
-            raise ConfigError(f"normal: std must be > 0, got {self.b:g}")
-        if self.kind != "normal" and not self.a < self.b:
-            raise ConfigError(f"{self.kind}: low must be < high, got ({self.a:g}, {self.b:g})")
-        if self.kind == "loguniform" and not self.a > 0:
-            raise ConfigError(f"loguniform: low must be > 0, got {self.a:g}")
-
-    def __str__(self) -> str:
-        return f"{self.kind}({self.a:g}, {self.b:g})"
-
-    def values(self, u: np.ndarray, nominal: float) -> np.ndarray:
-        """Quantile transform of uniform samples *u* in (0, 1).
-
-        Parameters
-        ----------
-        u : ndarray
-            Uniform samples.
-        nominal : float
-            The parameter's nominal value (``scale``).
-
-        Returns
-        -------
-        ndarray
-        """
-        u = np.clip(np.asarray(u, dtype=float), 1e-12, 1.0 - 1e-12)
-        if self.kind == "normal":
-            from scipy.special import ndtri
-
-            return self.a + self.b * ndtri(u)
-        if self.kind == "uniform":
-            return self.a + (self.b - self.a) * u
-        if self.kind == "scale":
-            return nominal * (self.a + (self.b - self.a) * u)
-        return np.exp(math.log(self.a) + (math.log(self.b) - math.log(self.a)) * u)
-
-    def bounds(self, nominal: float) -> tuple[float, float]:
-        """The box of the worst-case search (normal: mean ± 3 std).
-
-        Parameters
-        ----------
-        nominal : float
-            The parameter's nominal value (``scale``).
-
-        Returns
-        -------
-        tuple of float
-        """
-        if self.kind == "normal":
-            return self.a - 3 * self.b, self.a + 3 * self.b
-        if self.kind == "scale":
-            lo, hi = sorted((nominal * self.a, nominal * self.b))
-            return lo, hi
-        return self.a, self.b
-
-
-def parse_distribution(text: str) -> tuple[str, Distribution]:
-    """Parse ``NAME=KIND(A,B)`` (e.g. ``mass=normal(20,2)``).
-
-    Parameters
-    ----------
-    text : str
-        The specification.
-
-    Returns
-    -------
-    tuple
-        ``(name, Distribution)``.
-    """
-    match = _SPEC.match(str(text))
-    if match is None:
-        raise ConfigError(
-            f"parameter distribution must look like NAME=KIND(A,B), e.g. mass=normal(20,2); got {text!r}"
-        )
-    name, kind, args = match.groups()
-    parts = [a.strip() for a in args.split(",")]
-    if kind in DISTRIBUTIONS and len(parts) != 2:
-        raise ConfigError(
-            f"{kind} takes 2 arguments ({', '.join(DISTRIBUTIONS[kind])}), got {args!r} in {text!r}"
-        )
-    try:
-        a, b = (float(p) for p in parts[:2]) if len(parts) >= 2 else (math.nan, math.nan)
-    except ValueError:
-        raise ConfigError(f"distribution arguments must be numbers, got {args!r} in {text!r}") from None
-    return name, Distribution(kind, a, b)
 
 
 def parse_distributions(specs: Sequence[str], loop: ClosedLoop | None = None) -> dict[str, Distribution]:
-    """Parse several specifications; names are checked against *loop*'s parameters.
+    """Parse ``NAME=KIND(A,B)`` specifications; names are checked against *loop*'s parameters.
 
     Parameters
     ----------
     specs : sequence of str
-        ``NAME=KIND(A,B)`` strings.
+        The specifications (:mod:`.distributions`).
     loop : ClosedLoop, optional
         Closed loop whose ``parameters`` layout must contain each name.
 
@@ -197,14 +79,7 @@ def parse_distributions(specs: Sequence[str], loop: ClosedLoop | None = None) ->
     dict
         Name -> Distribution (in the given order).
     """
-    out: dict[str, Distribution] = {}
-    for text in specs:
-        name, dist = parse_distribution(text)
-        if name in out:
-            raise ConfigError(f"parameter {name!r} is given twice")
-        out[name] = dist
-    if not out:
-        raise ConfigError("give at least one parameter distribution, e.g. mass=normal(20,2)")
+    out = parse_distribution_list(specs)
     if loop is not None:
         _check_names(loop, out)
     return out
@@ -434,97 +309,6 @@ class RobustnessResult:
         }
 
 
-# --------------------------------------------------------------------------- execution
-def _batch_task(
-    spec: LoopSpec, params: np.ndarray, seeds: list[int | None], settings: dict[str, Any]
-) -> BatchResult:
-    """One task of a study (module level: it runs in worker processes and on dask workers)."""
-    loop = spec.build()
-    noisy = loop.options.noise > 0
-    return simulate_batch(
-        loop,
-        params,
-        settings["duration"],
-        settings["dt"],
-        initial_offset=settings["initial_offset"],
-        seeds=[int(s) for s in seeds if s is not None] if noisy else None,
-        threads=settings["threads"],
-        runs_per_call=settings.get("runs_per_call"),
-    )
-
-
-def _map(executor: str, fn: Any, tasks: list[tuple[Any, ...]], workers: int, scheduler: Any) -> list[Any]:
-    """Evaluate ``fn(*task)`` for each task; results in task order."""
-    if executor == "serial":
-        return [fn(*t) for t in tasks]
-    if executor == "thread":
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            return list(pool.map(lambda t: fn(*t), tasks))
-    if executor == "process":
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(fn, *t) for t in tasks]
-            return [f.result() for f in futures]
-    return _map_dask(fn, tasks, scheduler)
-
-
-def _map_dask(fn: Any, tasks: list[tuple[Any, ...]], scheduler: Any) -> list[Any]:
-    try:
-        from distributed import Client
-    except ImportError:  # pragma: no cover - optional dependency
-        raise ConfigError(
-            "--executor dask needs dask.distributed (pip install 'dask[distributed]')"
-        ) from None
-    if scheduler is None:
-        raise ConfigError("--executor dask needs --scheduler ADDRESS")
-    own = isinstance(scheduler, str)
-    try:
-        client = Client(scheduler, timeout="10s") if own else scheduler
-    except (OSError, TimeoutError) as exc:
-        raise AnalysisError(f"cannot connect to the dask scheduler {scheduler}: {exc}") from None
-    try:
-        futures = [client.submit(fn, *t, pure=False) for t in tasks]
-        return list(client.gather(futures))
-    finally:
-        if own:
-            client.close()
-
-
-def _merge(parts: list[BatchResult]) -> BatchResult:
-    first = parts[0]
-    return BatchResult(
-        parameters=np.vstack([p.parameters for p in parts]),
-        parameter_names=first.parameter_names,
-        metrics={k: np.concatenate([p.metrics[k] for p in parts]) for k in first.metrics},
-        diverged=np.concatenate([p.diverged for p in parts]),
-        reasons=tuple(r for p in parts for r in p.reasons),
-        diverged_at=np.concatenate([p.diverged_at for p in parts]),
-        seeds=tuple(s for p in parts for s in p.seeds),
-        meta=dict(first.meta, runs=sum(len(p) for p in parts)),
-    )
-
-
-def _evaluate(
-    spec: LoopSpec, params: np.ndarray, seeds: list[int | None], settings: dict[str, Any], run: dict[str, Any]
-) -> BatchResult:
-    """All parameter sets, in tasks of ``run["task_runs"]`` runs, through the executor."""
-    size = run["task_runs"]
-    tasks = [
-        (spec, params[a : a + size], seeds[a : a + size], settings) for a in range(0, params.shape[0], size)
-    ]
-    return _merge(_map(run["executor"], _batch_task, tasks, run["workers"], run["scheduler"]))
-
-
-def _check_run_options(executor: str, workers: int | None, task_runs: int) -> tuple[int, int]:
-    if executor not in EXECUTORS:
-        close = difflib.get_close_matches(str(executor), EXECUTORS, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ConfigError(f"unknown executor {executor!r}{hint} valid: {', '.join(EXECUTORS)}")
-    import os
-
-    w = require_int("workers", workers if workers is not None else min(2, os.cpu_count() or 1), 1)
-    return w, require_int("task_runs", task_runs, 1)
-
-
 def robustness_study(
     spec: LoopSpec,
     distributions: Mapping[str, Distribution] | Sequence[str],
@@ -583,13 +367,13 @@ def robustness_study(
     runs = require_int("runs", runs, 1)
     check_limit("batch", runs, f"a sweep of {runs} runs")
     require_positive("duration", duration)
-    w, size = _check_run_options(executor, workers, task_runs)
+    w, size = check_executor(executor, workers, task_runs)
     gen = make_rng(seed)
     params = sample_parameters(loop, dists, runs, sampling, gen)
     seeds: list[int | None] = [int(s) for s in gen.integers(0, 2**32, size=runs)]
     settings = {"duration": duration, "dt": dt, "initial_offset": initial_offset, "threads": threads}
     start = time.perf_counter()
-    batch = _evaluate(
+    batch = evaluate_study(
         spec,
         params,
         seeds,
@@ -597,18 +381,9 @@ def robustness_study(
         {"executor": executor, "workers": w, "scheduler": scheduler, "task_runs": size},
     )
     wall = time.perf_counter() - start
-    meta = {
-        "duration": duration,
-        "dt": dt,
-        "initial_offset": initial_offset,
-        "executor": executor,
-        "workers": w if executor in ("thread", "process") else None,
-        "wall_time_s": wall,
-        "runs_per_second": runs / wall if wall > 0 else None,
-        "controller": spec.controller,
-        "reference": spec.reference,
-        "disturbance": spec.disturbance,
-    }
+    meta = dict(settings, executor=executor, workers=w if executor in ("thread", "process") else None)
+    meta.update(wall_time_s=wall, runs_per_second=runs / wall if wall > 0 else None)
+    meta.update(controller=spec.controller, reference=spec.reference, disturbance=spec.disturbance)
     return RobustnessResult(batch, dists, sampling, seed, None, meta)
 
 

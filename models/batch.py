@@ -307,6 +307,20 @@ def _consume(run: _Run, g: int, group: _Group, times: np.ndarray, k0: int, setti
             run.trace.setdefault(name, []).append(values)
 
 
+def _check_traces(trace_every: int, n: int, n_steps: int) -> int:
+    every = require_int("trace_every", trace_every, 0)
+    if every:
+        check_limit("samples", n * (n_steps // every + 1), f"decimated traces of {n} runs")
+    return every
+
+
+def _initial(loop: ClosedLoop, x0: np.ndarray | None, initial_offset: float) -> np.ndarray:
+    x = loop.x0(initial_offset) if x0 is None else np.asarray(x0, dtype=float).ravel()
+    if x.size != loop.n_states or not np.isfinite(x).all():
+        raise ModelError(f"x0 must be {loop.n_states} finite numbers")
+    return x
+
+
 def simulate_batch(
     loop: ClosedLoop,
     parameters: Any,
@@ -364,13 +378,9 @@ def simulate_batch(
     duration, dt, n_steps = check_run(duration, dt, "rk4", loop.options.delay)
     threads = require_int("threads", threads if threads is not None else (os.cpu_count() or 1), 1)
     size = require_int("runs_per_call", runs_per_call if runs_per_call is not None else 2 * threads, 1)
-    every = require_int("trace_every", trace_every, 0)
     size = min(size, n)
-    if every:
-        check_limit("samples", n * (n_steps // every + 1), f"decimated traces of {n} runs")
-    x0 = loop.x0(initial_offset) if x0 is None else np.asarray(x0, dtype=float).ravel()
-    if x0.size != loop.n_states or not np.isfinite(x0).all():
-        raise ModelError(f"x0 must be {loop.n_states} finite numbers")
+    every = _check_traces(trace_every, n, n_steps)
+    x0 = _initial(loop, x0, initial_offset)
     opts = MonitorOptions() if monitor is True else (monitor or None)
     sim = fixed_step_simulator(loop, dt, delay_method)
     settings = {

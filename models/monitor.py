@@ -56,8 +56,8 @@ from dmeda_ctrl.options import require_int, require_positive
 
 from .closed_loop import ClosedLoop
 from .evaluate import BufferedFunction
-from .integrators import rk4_expr
 from .plant import PLANT_STATES
+from .step_checks import probe_function, rk4_amplification, round_down, stable_step, unstable_modes
 
 __all__ = [
     "MonitorOptions",
@@ -67,10 +67,6 @@ __all__ = [
     "rk4_amplification",
     "stable_step",
 ]
-
-_PROBES: weakref.WeakKeyDictionary[ClosedLoop, dict[tuple[float, bool], ca.Function]] = (
-    weakref.WeakKeyDictionary()
-)
 
 
 @dataclass(frozen=True)
@@ -159,92 +155,6 @@ class DivergenceBounds:
     scale: tuple[float, ...]
 
 
-def rk4_amplification(z: np.ndarray | complex) -> np.ndarray:
-    """RK4 amplification factor ``R(z) = 1 + z + z²/2 + z³/6 + z⁴/24`` (complex).
-
-    Parameters
-    ----------
-    z : complex or ndarray
-        ``dt·λ``.
-
-    Returns
-    -------
-    ndarray
-        ``R(z)``.
-    """
-    z = np.asarray(z, dtype=complex)
-    return 1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)))
-
-
-def _unstable(dt: float, eig: np.ndarray) -> np.ndarray:
-    """Eigenvalues the RK4 step amplifies although the exact flow does not (mask)."""
-    z = dt * eig
-    amp = np.abs(rk4_amplification(z))
-    return (amp > 1.0 + 1e-9) & (amp > 1.05 * np.exp(np.minimum(z.real, 700.0)))
-
-
-def stable_step(dt: float, eig: np.ndarray) -> float:
-    """Largest step ``≤ dt`` that keeps every stable eigenvalue inside the RK4 region.
-
-    Parameters
-    ----------
-    dt : float
-        Current step [s].
-    eig : ndarray
-        Eigenvalues of the Jacobian [1/s].
-
-    Returns
-    -------
-    float
-        The step (``dt`` itself when it is already stable).
-    """
-    eig = np.asarray(eig, dtype=complex).ravel()
-    if not _unstable(dt, eig).any():
-        return dt
-    lo, hi = 0.0, dt
-    for _ in range(50):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if not _unstable(mid, eig).any() else (lo, mid)
-    return lo
-
-
-def _round_down(x: float) -> float:
-    """*x* rounded down to one significant digit (for a suggested step)."""
-    if not (x > 0 and math.isfinite(x)):
-        return 1e-4
-    e = math.floor(math.log10(x))
-    return math.floor(x / 10**e) * 10**e
-
-
-def _probe_function(loop: ClosedLoop, dt: float, shift: bool) -> ca.Function:
-    """``probe(x, t, p, noise[, applied]) -> (J, d)``: Jacobian and step-doubling difference."""
-    cache = _PROBES.setdefault(loop, {})
-    key = (float(dt), bool(shift))
-    if key in cache:
-        return cache[key]
-    t, p, noise = ca.SX.sym("t"), ca.SX.sym("p", loop.p0.size), ca.SX.sym("noise", 2)
-    if shift:
-        x, held = ca.SX.sym("x", loop.n_core), ca.SX.sym("applied", loop.delay_width)
-        args = [x, t, p, noise, held]
-
-        def rate(xx: Any, tt: Any) -> Any:
-            return loop.core(xx, tt, p, noise, held)[0]
-    else:
-        x = ca.SX.sym("x", loop.n_states)
-        args = [x, t, p, noise]
-
-        def rate(xx: Any, tt: Any) -> Any:
-            return loop.f_noisy(xx, tt, p, noise)
-
-    jac = ca.jacobian(rate(x, t), x)
-    half = 0.5 * dt
-    two = rk4_expr(rate, rk4_expr(rate, x, t, half), t + half, half)
-    one = rk4_expr(rate, x, t, dt)
-    fun = ca.Function("monitor_probe", args, [ca.densify(jac), two - one], {"cse": True})
-    cache[key] = fun
-    return fun
-
-
 class DivergenceMonitor:
     """Checks the samples of one run; raises :class:`~dmeda_ctrl.errors.DivergenceError`.
 
@@ -330,7 +240,7 @@ class DivergenceMonitor:
         if self.dt is None:
             return 1e-3
         best = stable_step(self.dt, self._eig) if self._eig.size else self.dt
-        return _round_down(0.5 * min(best, self.dt) if best < self.dt else 0.25 * self.dt)
+        return round_down(0.5 * min(best, self.dt) if best < self.dt else 0.25 * self.dt)
 
     def fail(self, t: float, reason: str) -> None:
         """Raise the one-line :class:`~dmeda_ctrl.errors.DivergenceError`.
@@ -555,7 +465,7 @@ class DivergenceMonitor:
             rho = float(np.max(np.abs(eig)))
             self._eig = eig
         self.max_dt_rho = max(self.max_dt_rho, self.dt * rho)
-        bad = _unstable(self.dt, eig) if np.isfinite(eig).all() else np.ones(eig.size, dtype=bool)
+        bad = unstable_modes(self.dt, eig) if np.isfinite(eig).all() else np.ones(eig.size, dtype=bool)
         if bad.any():
             lam = eig[bad][np.argmax(np.abs(eig[bad]))] if np.isfinite(eig).all() else complex(np.inf)
             amp = float(np.abs(rk4_amplification(self.dt * lam))) if np.isfinite(lam) else math.inf
@@ -662,7 +572,7 @@ def divergence_monitor(
     )
     others = [i for i in range(len(names)) if i not in (ix, iy, ith, iv, iw)]
     fixed = method == "rk4" and dt is not None
-    probe = _probe_function(loop, float(dt), shift) if fixed and dt is not None else None
+    probe = probe_function(loop, float(dt), shift) if fixed and dt is not None else None
     return DivergenceMonitor(
         bounds, (ix, iy), (iv, iw), others, loop.t0, duration, dt if fixed else None, method, probe, p, o
     )

@@ -261,12 +261,9 @@ def simulate(
     compile : bool
         Compile the fixed-step path to native code.
     monitor : bool or MonitorOptions
-        Watch the run for divergence (:mod:`.monitor`; default on).  ``False`` keeps only
-        the non-finite check.
-    max_steps : int
-        CVODES: most internal steps between two output samples.
-    wall_time : float, optional
-        CVODES: wall-time limit [s] (default :func:`cvodes_wall_time`).
+        Watch the run for divergence (:mod:`.monitor`); ``False``: the non-finite check only.
+    max_steps, wall_time : int, float
+        CVODES budget: internal steps between two samples; seconds (:func:`cvodes_wall_time`).
 
     Returns
     -------
@@ -276,10 +273,9 @@ def simulate(
     ------
     ModelError, ConfigError, LimitError
         Bad arguments (before any work).
-    DivergenceError
-        The run diverged or its fixed step is unstable (one line with the time and reason).
-    SimulationError
-        CVODES failed or exceeded its step / wall-time budget.
+    DivergenceError, SimulationError
+        Diverged / unstable fixed step (one line with time and reason); CVODES failed or
+        exceeded its budget.
     """
     duration, dt, n_steps = check_run(duration, dt, method, loop.options.delay)
     if delay_method not in DELAY_METHODS:
@@ -294,18 +290,32 @@ def simulate(
         if not math.isclose(sim.dt, dt):
             raise ModelError(f"simulator was built for dt={sim.dt:g}, not {dt:g}")
         return _simulate_fixed(loop, sim, x0, p, n_steps, seed, options, meta)
-    times = loop.t0 + dt * np.arange(n_steps + 1)
-    mon = divergence_monitor(loop, duration, dt, "cvodes", x0, p, False, options) if options else None
-    budget = (
-        int(max_steps),
-        cvodes_wall_time() if wall_time is None else require_positive("wall_time", wall_time),
+    wall = cvodes_wall_time() if wall_time is None else require_positive("wall_time", wall_time)
+    meta.update(rtol=rtol, atol=atol, max_steps=int(max_steps))
+    return _simulate_cvodes(
+        loop, x0, p, n_steps, dt, (rtol, atol), (int(max_steps), wall), options, meta, compile
     )
-    states = _run_cvodes(loop, x0, p, times, (rtol, atol), budget, mon)
+
+
+def _simulate_cvodes(
+    loop: ClosedLoop,
+    x0: np.ndarray,
+    p: np.ndarray,
+    n_steps: int,
+    dt: float,
+    tol: tuple[float, float],
+    budget: tuple[int, float],
+    options: MonitorOptions | None,
+    meta: dict[str, Any],
+    compile: bool,
+) -> SimulationResult:
+    times = loop.t0 + dt * np.arange(n_steps + 1)
+    mon = divergence_monitor(loop, n_steps * dt, dt, "cvodes", x0, p, False, options) if options else None
+    states = _run_cvodes(loop, x0, p, times, tol, budget, mon)
     if mon is None:
         _final_check(times, states)
     else:
         meta["monitor"] = mon.summary()
-    meta.update(rtol=rtol, atol=atol, max_steps=int(max_steps))
     if loop.options.delay > 0:
         meta.update(delay=loop.options.delay, delay_method=f"pade{loop.options.pade_order}")
     else:

@@ -20,12 +20,12 @@ from dmeda_ctrl.models.evaluate import BufferedFunction
 from dmeda_ctrl.models.integrators import rk4_step
 from dmeda_ctrl.models.monitor import (
     MonitorOptions,
-    _probe_function,
     divergence_monitor,
     rk4_amplification,
     stable_step,
 )
 from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.models.step_checks import probe_function
 
 LINE = r"diverged at t = [0-9.e+-]+ s: .+; try --dt [0-9.e+-]+ / --method cvodes"
 
@@ -108,7 +108,7 @@ def test_step_doubling_estimates_the_true_one_step_error():
     """16/15·(x_dt − x_dt/2,dt/2) against the exact step from CVODES (rtol 1e-12)."""
     loop = closed_loop(reference="line")
     dt, x0 = 5e-3, loop.x0(0.3)
-    probe = BufferedFunction(_probe_function(loop, dt, False))
+    probe = BufferedFunction(probe_function(loop, dt, False))
     probe.args[0][:] = x0
     probe.args[2][:] = loop.p0
     _jac, diff = probe()

@@ -253,6 +253,16 @@ def control_run(
         angular_velocity_error_rms=m.angular_velocity_error_rms,
         itae_position=m.itae_position,
     )
+    est = _scenario_extras(scenario, column, loop, res, out)
+    if series_every > 0:
+        out["series"] = _series(res, est, series_every)
+    return out
+
+
+def _scenario_extras(
+    scenario: str, column: str, loop: Any, res: Any, out: dict[str, Any]
+) -> np.ndarray | None:
+    """The figure-specific quantities of :func:`control_run` (into *out*); the estimate series."""
     est = None
     if scenario.startswith(("fig10", "fig9")) or scenario == "fig11_velocity":
         est = estimate_series(column, loop, res)
@@ -268,9 +278,7 @@ def control_run(
             v_settling_s=_settling_time(t, res.states[:, 3] - res.refs[:, 3], 0.02),
             omega_settling_s=_settling_time(t, res.states[:, 4] - res.refs[:, 4], 0.02),
         )
-    if series_every > 0:
-        out["series"] = _series(res, est, series_every)
-    return out
+    return est
 
 
 #: Metrics of :func:`control_run` that a batch run provides too.

@@ -1,0 +1,120 @@
+"""Tasks and executors of a robustness study (:mod:`.robustness`).
+
+A study's runs are split into tasks of :func:`~dmeda_ctrl.models.batch.simulate_batch`;
+:func:`map_tasks` evaluates them serially, in a thread or process pool, or on a
+``dask.distributed`` cluster, and returns them in task order, so the merged result
+(:func:`merge_batches`) does not depend on the executor.  :func:`batch_task` is a module-level
+function of picklable arguments: worker processes and dask workers import it and rebuild
+the closed loop from its :class:`~.robustness.LoopSpec`.
+"""
+
+from __future__ import annotations
+
+import difflib
+import os
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from dmeda_ctrl.errors import AnalysisError, ConfigError
+from dmeda_ctrl.models.batch import BatchResult, simulate_batch
+from dmeda_ctrl.options import require_int
+
+if TYPE_CHECKING:  # the spec's module imports this one
+    from .robustness import LoopSpec
+
+__all__ = ["EXECUTORS", "batch_task", "map_tasks", "merge_batches", "evaluate_study", "check_executor"]
+
+#: Where the tasks of a study run.
+EXECUTORS = ("serial", "thread", "process", "dask")
+
+
+def batch_task(
+    spec: LoopSpec, params: np.ndarray, seeds: list[int | None], settings: dict[str, Any]
+) -> BatchResult:
+    """One task of a study (module level: it runs in worker processes and on dask workers)."""
+    loop = spec.build()
+    noisy = loop.options.noise > 0
+    return simulate_batch(
+        loop,
+        params,
+        settings["duration"],
+        settings["dt"],
+        initial_offset=settings["initial_offset"],
+        seeds=[int(s) for s in seeds if s is not None] if noisy else None,
+        threads=settings["threads"],
+        runs_per_call=settings.get("runs_per_call"),
+    )
+
+
+def map_tasks(
+    executor: str, fn: Any, tasks: list[tuple[Any, ...]], workers: int, scheduler: Any
+) -> list[Any]:
+    """Evaluate ``fn(*task)`` for each task; results in task order."""
+    if executor == "serial":
+        return [fn(*t) for t in tasks]
+    if executor == "thread":
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            return list(pool.map(lambda t: fn(*t), tasks))
+    if executor == "process":
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(fn, *t) for t in tasks]
+            return [f.result() for f in futures]
+    return _map_dask(fn, tasks, scheduler)
+
+
+def _map_dask(fn: Any, tasks: list[tuple[Any, ...]], scheduler: Any) -> list[Any]:
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover - optional dependency
+        raise ConfigError(
+            "--executor dask needs dask.distributed (pip install 'dask[distributed]')"
+        ) from None
+    if scheduler is None:
+        raise ConfigError("--executor dask needs --scheduler ADDRESS")
+    own = isinstance(scheduler, str)
+    try:
+        client = Client(scheduler, timeout="10s") if own else scheduler
+    except (OSError, TimeoutError) as exc:
+        raise AnalysisError(f"cannot connect to the dask scheduler {scheduler}: {exc}") from None
+    try:
+        futures = [client.submit(fn, *t, pure=False) for t in tasks]
+        return list(client.gather(futures))
+    finally:
+        if own:
+            client.close()
+
+
+def merge_batches(parts: list[BatchResult]) -> BatchResult:
+    first = parts[0]
+    return BatchResult(
+        parameters=np.vstack([p.parameters for p in parts]),
+        parameter_names=first.parameter_names,
+        metrics={k: np.concatenate([p.metrics[k] for p in parts]) for k in first.metrics},
+        diverged=np.concatenate([p.diverged for p in parts]),
+        reasons=tuple(r for p in parts for r in p.reasons),
+        diverged_at=np.concatenate([p.diverged_at for p in parts]),
+        seeds=tuple(s for p in parts for s in p.seeds),
+        meta=dict(first.meta, runs=sum(len(p) for p in parts)),
+    )
+
+
+def evaluate_study(
+    spec: LoopSpec, params: np.ndarray, seeds: list[int | None], settings: dict[str, Any], run: dict[str, Any]
+) -> BatchResult:
+    """All parameter sets, in tasks of ``run["task_runs"]`` runs, through the executor."""
+    size = run["task_runs"]
+    tasks = [
+        (spec, params[a : a + size], seeds[a : a + size], settings) for a in range(0, params.shape[0], size)
+    ]
+    return merge_batches(map_tasks(run["executor"], batch_task, tasks, run["workers"], run["scheduler"]))
+
+
+def check_executor(executor: str, workers: int | None, task_runs: int) -> tuple[int, int]:
+    if executor not in EXECUTORS:
+        close = difflib.get_close_matches(str(executor), EXECUTORS, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ConfigError(f"unknown executor {executor!r}{hint} valid: {', '.join(EXECUTORS)}")
+    w = require_int("workers", workers if workers is not None else min(2, os.cpu_count() or 1), 1)
+    return w, require_int("task_runs", task_runs, 1)

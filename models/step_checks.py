@@ -1,0 +1,152 @@
+"""Fixed-step checks of the divergence monitor: the RK4 stability region and the probe.
+
+``R(z) = 1 + z + z²/2 + z³/6 + z⁴/24`` is the amplification of one classical RK4 step on
+``ẋ = λx`` with ``z = dt·λ``.  :func:`probe_function` builds, for a closed loop and a step,
+one CasADi Function returning the Jacobian ``∂ẋ/∂x`` and the step-doubling difference
+``x_dt/2,dt/2 − x_dt`` (the Richardson estimate of the step's local error is 16/15 of it),
+evaluated by :class:`~.monitor.DivergenceMonitor` at a few samples of a run.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .closed_loop import ClosedLoop
+from .integrators import rk4_expr
+
+__all__ = ["rk4_amplification", "unstable_modes", "stable_step", "round_down", "probe_function"]
+
+_PROBES: weakref.WeakKeyDictionary[ClosedLoop, dict[tuple[float, bool], ca.Function]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def rk4_amplification(z: np.ndarray | complex) -> np.ndarray:
+    """RK4 amplification factor ``R(z) = 1 + z + z²/2 + z³/6 + z⁴/24`` (complex).
+
+    Parameters
+    ----------
+    z : complex or ndarray
+        ``dt·λ``.
+
+    Returns
+    -------
+    ndarray
+        ``R(z)``.
+    """
+    z = np.asarray(z, dtype=complex)
+    return 1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)))
+
+
+def unstable_modes(dt: float, eig: np.ndarray) -> np.ndarray:
+    """Eigenvalues the RK4 step amplifies although the exact flow does not.
+
+    Parameters
+    ----------
+    dt : float
+        Step [s].
+    eig : ndarray
+        Eigenvalues [1/s].
+
+    Returns
+    -------
+    ndarray of bool
+        ``|R(dt·λ)| > 1`` and ``> 1.05·e^{dt·Re λ}``.
+    """
+    z = dt * eig
+    amp = np.abs(rk4_amplification(z))
+    return (amp > 1.0 + 1e-9) & (amp > 1.05 * np.exp(np.minimum(z.real, 700.0)))
+
+
+def stable_step(dt: float, eig: np.ndarray) -> float:
+    """Largest step ``≤ dt`` that keeps every stable eigenvalue inside the RK4 region.
+
+    Parameters
+    ----------
+    dt : float
+        Current step [s].
+    eig : ndarray
+        Eigenvalues of the Jacobian [1/s].
+
+    Returns
+    -------
+    float
+        The step (``dt`` itself when it is already stable).
+    """
+    eig = np.asarray(eig, dtype=complex).ravel()
+    if not unstable_modes(dt, eig).any():
+        return dt
+    lo, hi = 0.0, dt
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if not unstable_modes(mid, eig).any() else (lo, mid)
+    return lo
+
+
+def round_down(x: float) -> float:
+    """*x* rounded down to one significant digit (for a suggested step).
+
+    Parameters
+    ----------
+    x : float
+        A positive number.
+
+    Returns
+    -------
+    float
+    """
+    if not (x > 0 and math.isfinite(x)):
+        return 1e-4
+    e = math.floor(math.log10(x))
+    return math.floor(x / 10**e) * 10**e
+
+
+def probe_function(loop: ClosedLoop, dt: float, shift: bool) -> ca.Function:
+    """``probe(x, t, p, noise[, applied]) -> (J, d)``: Jacobian and step-doubling difference.
+
+    Cached per closed loop, step and delay representation.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop.
+    dt : float
+        Fixed step [s].
+    shift : bool
+        Probe the core dynamics with the delayed input held (shift-register delay).
+
+    Returns
+    -------
+    casadi.Function
+        Outputs: the dense Jacobian (n × n) and ``x_dt/2,dt/2 − x_dt`` (n).
+    """
+    cache = _PROBES.setdefault(loop, {})
+    key = (float(dt), bool(shift))
+    if key in cache:
+        return cache[key]
+    t, p, noise = ca.SX.sym("t"), ca.SX.sym("p", loop.p0.size), ca.SX.sym("noise", 2)
+    if shift:
+        x, held = ca.SX.sym("x", loop.n_core), ca.SX.sym("applied", loop.delay_width)
+        args = [x, t, p, noise, held]
+
+        def rate(xx: Any, tt: Any) -> Any:
+            return loop.core(xx, tt, p, noise, held)[0]
+    else:
+        x = ca.SX.sym("x", loop.n_states)
+        args = [x, t, p, noise]
+
+        def rate(xx: Any, tt: Any) -> Any:
+            return loop.f_noisy(xx, tt, p, noise)
+
+    jac = ca.jacobian(rate(x, t), x)
+    half = 0.5 * dt
+    two = rk4_expr(rate, rk4_expr(rate, x, t, half), t + half, half)
+    one = rk4_expr(rate, x, t, dt)
+    fun = ca.Function("monitor_probe", args, [ca.densify(jac), two - one], {"cse": True})
+    cache[key] = fun
+    return fun
