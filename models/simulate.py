@@ -238,10 +238,8 @@ def simulate(
     ----------
     loop : ClosedLoop
         The closed loop.
-    duration : float
-        Simulated time [s] (> 0).
-    dt : float
-        Fixed step (``rk4``) or output sampling interval (``cvodes``) [s]; < *duration*.
+    duration, dt : float
+        Simulated time [s] (> 0); fixed step (``rk4``) or sampling interval (``cvodes``) [s].
     method : {"rk4", "cvodes"}
         Integration method.
     seed : int or numpy.random.Generator, optional

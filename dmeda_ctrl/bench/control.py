@@ -220,7 +220,6 @@ def control_run(
         Scenario, controller, seed, scale, ``diverged`` (with the monitor's ``error``), the
         tracking metrics and the scenario's extra quantities.
     """
-    from dmeda_ctrl.models.metrics import estimation_mask
     from dmeda_ctrl.models.simulate import simulate
 
     s = scenario_settings(scenario, quick)
@@ -263,6 +262,8 @@ def _scenario_extras(
     scenario: str, column: str, loop: Any, res: Any, out: dict[str, Any]
 ) -> np.ndarray | None:
     """The figure-specific quantities of :func:`control_run` (into *out*); the estimate series."""
+    from dmeda_ctrl.models.metrics import estimation_mask
+
     est = None
     if scenario.startswith(("fig10", "fig9")) or scenario == "fig11_velocity":
         est = estimate_series(column, loop, res)
