@@ -33,7 +33,23 @@ EXECUTORS = ("serial", "thread", "process", "dask")
 def batch_task(
     spec: LoopSpec, params: np.ndarray, seeds: list[int | None], settings: dict[str, Any]
 ) -> BatchResult:
-    """One task of a study (module level: it runs in worker processes and on dask workers)."""
+    """One task of a study (module level: it runs in worker processes and on dask workers).
+
+    Parameters
+    ----------
+    spec : LoopSpec
+        The closed loop to (re)build.
+    params : ndarray (k, n_p)
+        The task's parameter sets.
+    seeds : list
+        Their noise seeds (None without noise).
+    settings : dict
+        ``duration``, ``dt``, ``initial_offset``, ``threads`` (and ``runs_per_call``).
+
+    Returns
+    -------
+    BatchResult
+    """
     loop = spec.build()
     noisy = loop.options.noise > 0
     return simulate_batch(
@@ -51,7 +67,26 @@ def batch_task(
 def map_tasks(
     executor: str, fn: Any, tasks: list[tuple[Any, ...]], workers: int, scheduler: Any
 ) -> list[Any]:
-    """Evaluate ``fn(*task)`` for each task; results in task order."""
+    """Evaluate ``fn(*task)`` for each task; results in task order.
+
+    Parameters
+    ----------
+    executor : {"serial", "thread", "process", "dask"}
+        Where the tasks run.
+    fn : callable
+        A module-level function (picklable for processes and dask).
+    tasks : list of tuple
+        Positional arguments of each call.
+    workers : int
+        Threads / processes of the local pools.
+    scheduler : str or distributed.Client
+        The dask scheduler (``executor="dask"``).
+
+    Returns
+    -------
+    list
+        ``fn(*task)`` per task, in task order.
+    """
     if executor == "serial":
         return [fn(*t) for t in tasks]
     if executor == "thread":
@@ -87,6 +122,17 @@ def _map_dask(fn: Any, tasks: list[tuple[Any, ...]], scheduler: Any) -> list[Any
 
 
 def merge_batches(parts: list[BatchResult]) -> BatchResult:
+    """The batches of consecutive tasks as one.
+
+    Parameters
+    ----------
+    parts : list of BatchResult
+        In run order.
+
+    Returns
+    -------
+    BatchResult
+    """
     first = parts[0]
     return BatchResult(
         parameters=np.vstack([p.parameters for p in parts]),
@@ -103,7 +149,25 @@ def merge_batches(parts: list[BatchResult]) -> BatchResult:
 def evaluate_study(
     spec: LoopSpec, params: np.ndarray, seeds: list[int | None], settings: dict[str, Any], run: dict[str, Any]
 ) -> BatchResult:
-    """All parameter sets, in tasks of ``run["task_runs"]`` runs, through the executor."""
+    """All parameter sets, in tasks of ``run["task_runs"]`` runs, through the executor.
+
+    Parameters
+    ----------
+    spec : LoopSpec
+        The closed loop.
+    params : ndarray (N, n_p)
+        Parameter sets.
+    seeds : list
+        Noise seeds per run.
+    settings : dict
+        Run settings (:func:`batch_task`).
+    run : dict
+        ``executor``, ``workers``, ``scheduler``, ``task_runs``.
+
+    Returns
+    -------
+    BatchResult
+    """
     size = run["task_runs"]
     tasks = [
         (spec, params[a : a + size], seeds[a : a + size], settings) for a in range(0, params.shape[0], size)
@@ -112,6 +176,22 @@ def evaluate_study(
 
 
 def check_executor(executor: str, workers: int | None, task_runs: int) -> tuple[int, int]:
+    """Validate the executor settings ("did you mean" for an unknown executor).
+
+    Parameters
+    ----------
+    executor : str
+        A name of :data:`EXECUTORS`.
+    workers : int, optional
+        Pool size (default: 2, at most the CPU count).
+    task_runs : int
+        Runs per task.
+
+    Returns
+    -------
+    tuple of int
+        ``(workers, task_runs)``.
+    """
     if executor not in EXECUTORS:
         close = difflib.get_close_matches(str(executor), EXECUTORS, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
