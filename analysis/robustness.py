@@ -33,12 +33,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.stats import qmc
 
 from dmeda_ctrl.config import Config, default_config
 from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.models.batch import METRIC_NAMES, BatchResult, simulate_batch
 from dmeda_ctrl.models.closed_loop import ClosedLoop, ClosedLoopOptions, closed_loop
+from dmeda_ctrl.optim import minimize
 from dmeda_ctrl.options import require_int, require_positive
 from dmeda_ctrl.rng import make_rng
 
@@ -164,8 +166,6 @@ def sample_parameters(
     -------
     ndarray (runs, n_p)
     """
-    from scipy.stats import qmc
-
     if sampling not in SAMPLINGS:
         close = difflib.get_close_matches(str(sampling), SAMPLINGS, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
@@ -429,8 +429,6 @@ def worst_case_search(
     -------
     WorstCase
     """
-    from dmeda_ctrl.optim import minimize
-
     if metric not in METRIC_NAMES:
         close = difflib.get_close_matches(metric, METRIC_NAMES, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""

@@ -32,7 +32,20 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import casadi as ca
 import numpy as np
+from scipy.integrate import solve_ivp
+
+from dmeda_ctrl.config import Config, ESOGains
+
+from .batch import simulate_batch
+from .closed_loop import closed_loop
+from .compiled import compile_function
+from .evaluate import call_into
+from .fixed_step import clear_cache, fixed_step_simulator, initial_state, integrate
+from .integrators import rk4_step
+from .reference import circle_reference
+from .simulate import simulate
 
 __all__ = ["speed_benchmark", "numpy_closed_loop_rhs", "PaperLoopConstants"]
 
@@ -126,11 +139,6 @@ def _best(fn: Callable[[], Any], repeats: int) -> tuple[float, Any, float]:
 
 def _plain_chunk(loop: Any, dt: float, m: int) -> Any:
     """The bare RK4 state integration over *m* steps (records only the states), compiled."""
-    import casadi as ca
-
-    from .compiled import compile_function
-    from .integrators import rk4_step
-
     step = rk4_step(loop.f_noisy, dt)
     acc = step.mapaccum("plain_acc", m, [0], [0], {"base": max(2, math.ceil(math.sqrt(m)))})
     n = loop.n_states
@@ -145,8 +153,6 @@ def _plain_chunk(loop: Any, dt: float, m: int) -> Any:
 
 
 def _run_plain(chunk: Any, x0: np.ndarray, p: np.ndarray, n_steps: int, dt: float) -> np.ndarray:
-    from .evaluate import call_into
-
     m = chunk.size2_in(1)
     n_chunks = -(-n_steps // m)
     out = np.empty((n_chunks * m + 1, x0.size))
@@ -163,8 +169,6 @@ def _run_plain(chunk: Any, x0: np.ndarray, p: np.ndarray, n_steps: int, dt: floa
 
 
 def _compile_times(loop: Any, dt: float) -> dict[str, float]:
-    from .fixed_step import clear_cache, fixed_step_simulator
-
     with tempfile.TemporaryDirectory(prefix="dmeda_bench_") as fresh:  # time a real compilation
         start = time.perf_counter()
         fixed_step_simulator(loop, dt, cache_directory=fresh)
@@ -179,9 +183,6 @@ def _compile_times(loop: Any, dt: float) -> dict[str, float]:
 
 def _simulation_times(loop: Any, duration: float, dt: float, repeats: int) -> dict[str, Any]:
     """Integration alone, the recording chunk, and repeated simulate with / without monitor."""
-    from .fixed_step import fixed_step_simulator, initial_state, integrate
-    from .simulate import simulate
-
     sim = fixed_step_simulator(loop, dt)
     x0, p = loop.x0(), loop.p0
     n_steps = int(round(duration / dt))
@@ -236,8 +237,6 @@ def _track_times(duration: float) -> dict[str, Any]:
 
 def _batch_times(loop: Any, duration: float, dt: float, runs: int, single_s: float) -> dict[str, Any]:
     """simulate_batch runs per second with 1 and 2 threads against single simulate calls."""
-    from .batch import simulate_batch
-
     p = np.tile(loop.p0, (runs, 1))
     p[:, loop.parameters.index("mass")] *= np.linspace(0.9, 1.1, runs)
     out: dict[str, Any] = {"batch_runs": runs, "single_runs_per_s": 1.0 / single_s}
@@ -258,11 +257,6 @@ def _references(
     loop: Any, config: Any, duration: float, dt: float, quick: bool, states: np.ndarray, integ_s: float
 ) -> dict[str, Any]:
     """solve_ivp on the NumPy model and a Python loop over the CasADi step (as before)."""
-    from scipy.integrate import solve_ivp
-
-    from .compiled import compile_function
-    from .integrators import rk4_step
-
     x0, p = loop.x0(), loop.p0
     n_steps = int(round(duration / dt))
     ivp_T = min(duration, 10.0) if quick else duration
@@ -340,13 +334,6 @@ def speed_benchmark(
         Every time [s], the real-time factors, the shares of outputs, metrics and monitor
         relative to the integration alone, batch throughput, the goals met, ...
     """
-    import casadi as ca
-
-    from dmeda_ctrl.config import Config, ESOGains
-
-    from .closed_loop import closed_loop
-    from .reference import circle_reference
-
     config = Config(eso=ESOGains.paper())
     loop = closed_loop(config, circle_reference(), "constant")
     out: dict[str, Any] = {
