@@ -4,20 +4,39 @@
 ``ẋ = λx`` with ``z = dt·λ``.  :func:`probe_function` builds, for a closed loop and a step,
 one CasADi Function returning the Jacobian ``∂ẋ/∂x`` and the step-doubling difference
 ``x_dt/2,dt/2 − x_dt`` (the Richardson estimate of the step's local error is 16/15 of it),
-evaluated by :class:`~.monitor.DivergenceMonitor` at a few samples of a run.
+evaluated by :class:`~.monitor.DivergenceMonitor` at a few samples of a run; it is compiled
+and cached like the simulator (a new process loads it, :func:`~.compiled.compile_cached`).
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import weakref
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from .closed_loop import ClosedLoop
+from .compiled import compile_cached
+from .fixed_step import loop_digest
 from .integrators import rk4_expr
+
+
+def _sources() -> str:
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for name in ("step_checks.py", "integrators.py"):
+        try:
+            h.update((here / name).read_bytes())
+        except OSError:  # pragma: no cover - a zip import: the module name stands in
+            h.update(name.encode())
+    return h.hexdigest()[:16]
+
+
+_SOURCES = _sources()
 
 __all__ = ["rk4_amplification", "unstable_modes", "stable_step", "round_down", "probe_function"]
 
@@ -129,6 +148,13 @@ def probe_function(loop: ClosedLoop, dt: float, shift: bool) -> ca.Function:
     key = (float(dt), bool(shift))
     if key in cache:
         return cache[key]
+    recipe = f"probe|{_SOURCES}|{loop_digest(loop)}|dt={float(dt)!r}|shift={bool(shift)}"
+    fun = compile_cached("monitor_probe", recipe, lambda: _build_probe(loop, float(dt), bool(shift))).function
+    cache[key] = fun
+    return fun
+
+
+def _build_probe(loop: ClosedLoop, dt: float, shift: bool) -> ca.Function:
     t, p, noise = ca.SX.sym("t"), ca.SX.sym("p", loop.p0.size), ca.SX.sym("noise", 2)
     if shift:
         x, held = ca.SX.sym("x", loop.n_core), ca.SX.sym("applied", loop.delay_width)
@@ -147,6 +173,4 @@ def probe_function(loop: ClosedLoop, dt: float, shift: bool) -> ca.Function:
     half = 0.5 * dt
     two = rk4_expr(rate, rk4_expr(rate, x, t, half), t + half, half)
     one = rk4_expr(rate, x, t, dt)
-    fun = ca.Function("monitor_probe", args, [ca.densify(jac), two - one], {"cse": True})
-    cache[key] = fun
-    return fun
+    return ca.Function("monitor_probe", args, [ca.densify(jac), two - one], {"cse": True})
