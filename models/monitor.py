@@ -465,7 +465,9 @@ class DivergenceMonitor:
             rho = float(np.max(np.abs(eig)))
             self._eig = eig
         self.max_dt_rho = max(self.max_dt_rho, self.dt * rho)
-        bad = unstable_modes(self.dt, eig) if np.isfinite(eig).all() else np.ones(eig.size, dtype=bool)
+        bad = np.zeros(0, dtype=bool)
+        if eig.size:
+            bad = unstable_modes(self.dt, eig) if np.isfinite(eig).all() else np.ones(eig.size, dtype=bool)
         if bad.any():
             lam = eig[bad][np.argmax(np.abs(eig[bad]))] if np.isfinite(eig).all() else complex(np.inf)
             amp = float(np.abs(rk4_amplification(self.dt * lam))) if np.isfinite(lam) else math.inf

@@ -117,18 +117,20 @@ class MetricsAccumulator:
     def _kept(self, t: np.ndarray) -> list[slice]:
         """Slices of the samples outside the start-up window ``[t0, t0 + startup)`` and the
         edge windows ``[e, e + edge_window)`` (as :func:`~.metrics.estimation_mask`; t sorted)."""
-        cut = np.zeros(t.size + 1, dtype=np.int64)
         windows = [(self.t0, self.t0 + self.startup_window), *((e, e + self.edge_window) for e in self.edges)]
-        for lo, hi in windows:
+        cuts = []
+        for lo, hi in windows:  # each window is one index range of the sorted times
             a, b = int(np.searchsorted(t, lo, "left")), int(np.searchsorted(t, hi, "left"))
             if b > a:
-                cut[a] += 1
-                cut[b] -= 1
-        if not cut.any():
-            return [slice(0, t.size)]
-        inside = np.cumsum(cut[:-1]) > 0
-        flips = np.flatnonzero(np.diff(np.concatenate(([1], inside.astype(np.int8), [1]))))
-        return [slice(int(a), int(b)) for a, b in zip(flips[0::2], flips[1::2])]
+                cuts.append((a, b))
+        kept, start = [], 0
+        for a, b in sorted(cuts):
+            if a > start:
+                kept.append(slice(start, a))
+            start = max(start, b)
+        if start < t.size:
+            kept.append(slice(start, t.size))
+        return kept
 
     def add(
         self,
@@ -194,7 +196,8 @@ class MetricsAccumulator:
             t_prev, g_prev = self._last
             self._itae += float(0.5 * (t[0] - t_prev) * (g[0] + g_prev))
         if t.size > 1:
-            self._itae += 0.5 * float(np.einsum("i,i->", np.diff(t), g[1:] + g[:-1]))
+            dt = np.diff(t)
+            self._itae += 0.5 * float(np.einsum("i,i->", dt, g[1:]) + np.einsum("i,i->", dt, g[:-1]))
         self._last = (float(t[-1]), float(g[-1]))
 
     def result(self) -> TrackingMetrics:
