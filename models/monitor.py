@@ -37,6 +37,17 @@ step doubling (RK4 only)
 
 The monitor keeps a few numbers of a run (:meth:`DivergenceMonitor.summary`) and the time
 it spent (:attr:`DivergenceMonitor.seconds`; the overhead is measured by ``dmeda bench speed``).
+
+Use from any simulation path (the rows are the closed loop's states, ``loop.state_names``)::
+
+    mon = divergence_monitor(loop, duration, dt=step, method="rk4")   # or method="fmu", dt=None
+    mon.start(t0, x0)
+    for t, x in samples:            # or mon.check_chunk(times, states) per block of samples
+        mon.check_sample(t, x)      # raises DivergenceError("diverged at t = ... s: ...; try ...")
+
+``method="rk4"`` with a step adds the stability and step-doubling checks (they evaluate the
+closed loop's own model, so use it only where that model is what is integrated); any other
+method keeps the bounds, the finiteness and the growth test.
 """
 
 from __future__ import annotations
