@@ -36,7 +36,7 @@ from dmeda_ctrl.config import Config, ESOGains, KinematicGains, default_config
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.options import require_finite
 
-from .linearise import LinearisationResult, linearise
+from .linearisation import LinearisationResult, linearise_function
 
 __all__ = [
     "ERROR_STATE_NAMES",
@@ -89,6 +89,20 @@ def kinematic_error_function(
 
     The robot moves with V = V_c(q, ref) + dV, V_c the Kanayama law of
     :func:`dmeda_ctrl.models.kinematic.kinematic_model`.
+
+    Parameters
+    ----------
+    gains : KinematicGains, optional
+        Kanayama gains (default :class:`~dmeda_ctrl.config.KinematicGains`).
+    v_ref, omega_ref : float
+        Constant reference velocities.
+    heading : float
+        Reference heading θ_r.
+
+    Returns
+    -------
+    casadi.Function
+        ``kinematic_error(e, dV) -> edot``.
     """
     from dmeda_ctrl.models.kinematic import kinematic_model
 
@@ -116,9 +130,14 @@ def kinematic_error_model(
         Constant reference velocities (ω_r = 0: straight line; ≠ 0: circle of radius v_r/ω_r).
     heading : float
         Reference heading θ_r (the model does not depend on it; kept for checks).
+
+    Returns
+    -------
+    LinearisationResult
+        States :data:`ERROR_STATE_NAMES`, inputs ``dv, domega``.
     """
     f = kinematic_error_function(gains, v_ref, omega_ref, heading)
-    return linearise(
+    return linearise_function(
         f,
         {"e": np.zeros(3), "dV": np.zeros(2)},
         states="e",
@@ -129,7 +148,19 @@ def kinematic_error_model(
 
 
 def straight_line_kinematic_poles(gains: KinematicGains, v_ref: float) -> np.ndarray:
-    """Closed form: −k_x and the roots of s² + v_r k_θ s + v_r² k_y (sorted by real part)."""
+    """Closed form: −k_x and the roots of s² + v_r k_θ s + v_r² k_y (sorted by real part).
+
+    Parameters
+    ----------
+    gains : KinematicGains
+        Kanayama gains.
+    v_ref : float
+        Reference speed on the line.
+
+    Returns
+    -------
+    ndarray of complex
+    """
     v = _finite("v_ref", v_ref)
     poles = np.concatenate(([-gains.kx + 0j], np.roots([1.0, v * gains.ktheta, v * v * gains.ky])))
     return poles[np.lexsort((poles.imag, poles.real))]
@@ -163,6 +194,31 @@ class ErrorLoop:
     state_names: tuple[str, ...] = TRACKING_STATE_NAMES
 
 
+def _static_controller(name: str, config: Config) -> Any:
+    """The velocity controller *name*; the error models need a static one (no states)."""
+    from dmeda_ctrl.models.velocity import get_velocity_controller
+
+    ctrl = get_velocity_controller(name, config)
+    if ctrl.n_states:
+        raise AnalysisError(
+            f"controller {name!r} has internal states; the error model supports static velocity controllers (dme-da)"
+        )
+    return ctrl
+
+
+def _steady_state(
+    plant: Any, p: ca.DM, v_ref: float, omega_ref: float, heading: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Steady state on the reference (e = 0, V = V_r, z = (V_r, x_t)) and ∂(M̄⁻¹B̄τ)/∂τ."""
+    tau0 = ca.SX.sym("tau", 2)
+    jac = ca.Function("m", [tau0], [ca.jacobian(plant.control_acc(tau0, p), tau0)])
+    macc = np.asarray(ca.densify(jac(ca.DM.zeros(2))), dtype=float)
+    xt = np.asarray(
+        plant.disturbance(ca.vertcat(0.0, 0.0, heading, v_ref, omega_ref), p, ca.DM.zeros(5)), dtype=float
+    ).ravel()
+    return np.array([0.0, 0.0, 0.0, v_ref, omega_ref, v_ref, omega_ref, xt[0], xt[1]]), macc
+
+
 def tracking_error_loop(
     config: Config | None = None,
     v_ref: float = 0.5,
@@ -180,39 +236,45 @@ def tracking_error_loop(
     ``outer_loop=False`` the kinematic law is replaced by the constant command
     V_c = (v_r, ω_r) (the velocity loops alone; the error states then only integrate). Actuator
     delay, saturation and measurement noise are off (they are not smooth/LTI).
+
+    Parameters
+    ----------
+    config : Config, optional
+        Robot (incl. ``com_offset``) and gains (default configuration).
+    v_ref, omega_ref, heading : float
+        Reference velocities and the heading at which the loop is frozen.
+    eso : ESOGains, optional
+        Observer gains (default ``config.eso``).
+    controller : str
+        A static velocity controller of the registry (``"dme-da"``).
+    outer_loop : bool
+        Keep the kinematic law closed.
+
+    Returns
+    -------
+    ErrorLoop
     """
     from dmeda_ctrl.models.eso import eso_model
     from dmeda_ctrl.models.kinematic import kinematic_model
     from dmeda_ctrl.models.plant import plant_model
-    from dmeda_ctrl.models.velocity import get_velocity_controller
 
     config = config or default_config()
     gains = eso or config.eso
     v_ref, omega_ref = _finite("v_ref", v_ref), _finite("omega_ref", omega_ref)
     heading = _finite("heading", heading)
     kin = kinematic_model(config.kinematic)
-    ctrl = get_velocity_controller(controller, config)
-    if ctrl.n_states:
-        raise AnalysisError(
-            f"controller {controller!r} has internal states; the error model "
-            "supports static velocity controllers (dme-da)"
-        )
+    ctrl = _static_controller(controller, config)
     obs = eso_model(gains)
     plant = plant_model(config.robot)
     p = ca.DM(plant.p0)
     ref = _reference(v_ref, omega_ref, heading)
 
-    x = ca.SX.sym("x", 9)
-    w = ca.SX.sym("w", 5)
-    tau_p = ca.SX.sym("tau_p", 2)
+    x, w, tau_p = ca.SX.sym("x", 9), ca.SX.sym("w", 5), ca.SX.sym("tau_p", 2)
     e, vel, z = x[0:3], x[3:5], x[5:9]
     q = _pose_from_errors(e, ref)
-    if outer_loop:
-        vc = kin.f(q, ref)
-        dvc = kin.rate(q, vel, ref)
-    else:  # velocity loop alone: constant command V_c = (v_r, omega_r)
-        vc = ca.vertcat(v_ref, omega_ref)
-        dvc = ca.DM.zeros(2)
+    # without the outer loop: the velocity loop alone, constant command V_c = (v_r, omega_r)
+    vc = kin.f(q, ref) if outer_loop else ca.vertcat(v_ref, omega_ref)
+    dvc = kin.rate(q, vel, ref) if outer_loop else ca.DM.zeros(2)
     tau_c = ctrl.function(ca.SX(0, 1), vel, vc, dvc, z, ca.DM(ctrl.p0))[0]
     zdot = obs.f(z, vel, plant.control_acc(tau_c, p))  # the ESO sees the commanded torque
 
@@ -225,15 +287,7 @@ def tracking_error_loop(
     open_f = ca.Function(
         "tracking_error_open", [x, tau_p, w], [rhs(tau_p), tau_c], ["x", "tau_p", "w"], ["xdot", "tau_c"]
     )
-    acc = plant.control_acc
-    tau0 = ca.SX.sym("tau", 2)
-    macc = np.asarray(
-        ca.densify(ca.Function("m", [tau0], [ca.jacobian(acc(tau0, p), tau0)])(ca.DM.zeros(2))), dtype=float
-    )
-    xt = np.asarray(
-        plant.disturbance(ca.vertcat(0.0, 0.0, heading, v_ref, omega_ref), p, ca.DM.zeros(5)), dtype=float
-    ).ravel()
-    x0 = np.array([0.0, 0.0, 0.0, v_ref, omega_ref, v_ref, omega_ref, xt[0], xt[1]])
+    x0, macc = _steady_state(plant, p, v_ref, omega_ref, heading)
     return ErrorLoop(
         f=f,
         x0=x0,
@@ -261,6 +315,23 @@ def tracking_error_model(
     Inputs are the exogenous disturbance inputs ``w`` of the plant (generalised forces
     and added accelerations); outputs are the 9 states.
 
+    Parameters
+    ----------
+    config : Config, optional
+        Robot and gains (default configuration).
+    v_ref, omega_ref, heading : float
+        Operating point (as :func:`tracking_error_loop`).
+    eso : ESOGains, optional
+        Observer gains (default ``config.eso``).
+    controller : str
+        Static velocity controller name.
+    check_equilibrium : bool
+        Raise when the assembled steady state is not an equilibrium.
+
+    Returns
+    -------
+    LinearisationResult
+
     Raises
     ------
     AnalysisError
@@ -270,7 +341,7 @@ def tracking_error_model(
     from dmeda_ctrl.models.plant import DISTURBANCE_INPUT_NAMES
 
     loop = tracking_error_loop(config, v_ref, omega_ref, heading, eso, controller)
-    lin = linearise(
+    lin = linearise_function(
         loop.f,
         {"x": loop.x0, "w": np.zeros(5)},
         states="x",

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from .errors import ConfigError
+from .io import read_text_file
 from .layout import Layout, layout
 from .options import (
     as_float_tuple,
@@ -78,7 +79,8 @@ class RobotParameters:
     mass : float
         Robot mass m [kg]. Default 20.
     inertia : float
-        Yaw moment of inertia I about the axle midpoint [kg·m²]. Default 0.8.
+        Yaw moment of inertia I_c about the centre of mass [kg·m²]. Default 0.8. (The
+        reduced model's yaw inertia about the axle midpoint is I_c + m d².)
     wheel_radius : float
         Wheel radius r [m]. Default 0.04.
     track_width : float
@@ -91,8 +93,10 @@ class RobotParameters:
     friction_smoothing : float
         Velocity scale v_s of the smooth Coulomb law F_c·tanh(q̇/v_s) [m/s]. Default 0.01.
     com_offset : float
-        Centre-of-mass offset d ahead of the axle [m]. Default 0 (the reduced closed form
-        of §3 holds for d = 0).
+        Centre-of-mass offset d ahead of the axle midpoint, on the body axis [m]. Default 0.
+        A plant parameter: the plant's pose (x, y) stays the axle midpoint and the reduced
+        dynamics get the yaw inertia I_c + m d² and the Coriolis terms of the offset
+        (:mod:`dmeda_ctrl.models.plant`).
     """
 
     mass: float = 20.0
@@ -131,6 +135,7 @@ class RobotParameters:
             *self.friction,
             *self.disturbance,
             self.friction_smoothing,
+            self.com_offset,
         ]
 
     def layout(self) -> Layout:
@@ -143,15 +148,14 @@ class RobotParameters:
         return ROBOT_PARAMETER_LAYOUT.with_defaults(self.as_vector())
 
     @classmethod
-    def from_vector(cls, values: Any, com_offset: float = 0.0) -> RobotParameters:
+    def from_vector(cls, values: Any) -> RobotParameters:
         """Inverse of :meth:`as_vector`.
 
         Parameters
         ----------
         values : array_like
-            A vector in the order of :data:`ROBOT_PARAMETER_LAYOUT`.
-        com_offset : float
-            Centre-of-mass offset (not part of the vector).
+            A vector in the order of :data:`ROBOT_PARAMETER_LAYOUT` (12 entries, the last
+            is ``com_offset``).
 
         Returns
         -------
@@ -166,7 +170,7 @@ class RobotParameters:
             friction=(d["friction_x"], d["friction_y"], d["friction_theta"]),
             disturbance=(d["disturbance_x"], d["disturbance_y"], d["disturbance_theta"]),
             friction_smoothing=d["friction_smoothing"],
-            com_offset=com_offset,
+            com_offset=d["com_offset"],
         )
 
     #: Names of the entries of :meth:`as_vector` (also the plant FMU parameter names).
@@ -178,7 +182,7 @@ ROBOT_PARAMETER_LAYOUT = layout(
     "p",
     [
         ("mass", "kg", "robot mass m", 20.0),
-        ("inertia", "kg.m2", "yaw inertia I", 0.8),
+        ("inertia", "kg.m2", "yaw inertia I_c about the centre of mass", 0.8),
         ("wheel_radius", "m", "wheel radius r", 0.04),
         ("track_width", "m", "distance b between the wheels", 0.25),
         ("friction_x", "N", "Coulomb friction level along x", 2.1),
@@ -188,6 +192,7 @@ ROBOT_PARAMETER_LAYOUT = layout(
         ("disturbance_y", "N", "constant external disturbance along y", 3.3),
         ("disturbance_theta", "N.m", "constant external disturbance torque", 4.5),
         ("friction_smoothing", "m/s", "velocity scale v_s of the tanh friction law", 0.01),
+        ("com_offset", "m", "centre-of-mass offset d ahead of the axle midpoint", 0.0),
     ],
 )
 RobotParameters.PARAMETER_NAMES = ROBOT_PARAMETER_LAYOUT.names
@@ -297,16 +302,31 @@ _SECTIONS = {"robot": RobotParameters, "kinematic": KinematicGains, "dynamic": D
 
 
 def default_config() -> Config:
-    """The default configuration (paper parameters, recommended ESO)."""
+    """The default configuration (paper parameters, recommended ESO).
+
+    Returns
+    -------
+    Config
+    """
     return Config()
 
 
 def config_from_dict(data: Mapping[str, Any]) -> Config:
-    """Build a :class:`Config` from nested mappings (e.g. parsed TOML)."""
+    """Build a :class:`Config` from nested mappings (e.g. parsed TOML).
+
+    Parameters
+    ----------
+    data : mapping
+        Sections ``robot``, ``kinematic``, ``dynamic``, ``eso`` (each optional).
+
+    Returns
+    -------
+    Config
+    """
     if not isinstance(data, Mapping):
         raise ConfigError("configuration must be a table of sections")
     check_unknown(data, list(_SECTIONS), "configuration (top level)")
-    parts = {}
+    parts: dict[str, Any] = {}
     for name, cls in _SECTIONS.items():
         section = data.get(name, {})
         if not isinstance(section, Mapping):
@@ -316,7 +336,17 @@ def config_from_dict(data: Mapping[str, Any]) -> Config:
 
 
 def config_to_dict(config: Config) -> dict[str, dict[str, Any]]:
-    """Nested plain-Python dict of *config* (tuples become lists)."""
+    """Nested plain-Python dict of *config* (tuples become lists).
+
+    Parameters
+    ----------
+    config : Config
+        The configuration.
+
+    Returns
+    -------
+    dict
+    """
     out: dict[str, dict[str, Any]] = {}
     for name in _SECTIONS:
         section = dataclasses.asdict(getattr(config, name))
@@ -337,7 +367,17 @@ def _toml_value(value: Any) -> str:
 
 
 def config_to_toml(config: Config) -> str:
-    """Serialise *config* to TOML text that :func:`load_config` reads back unchanged."""
+    """Serialise *config* to TOML text that :func:`load_config` reads back unchanged.
+
+    Parameters
+    ----------
+    config : Config
+        The configuration.
+
+    Returns
+    -------
+    str
+    """
     lines: list[str] = []
     for name, section in config_to_dict(config).items():
         lines.append(f"[{name}]")
@@ -347,22 +387,36 @@ def config_to_toml(config: Config) -> str:
 
 
 def load_config(path: str | os.PathLike[str]) -> Config:
-    """Read a TOML configuration file.
+    """Read a TOML configuration file (a regular UTF-8 file within the ``input_bytes`` limit).
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+
+    Returns
+    -------
+    Config
 
     Raises
     ------
     ConfigError
-        The file cannot be parsed, has unknown sections/keys or invalid values.
+        The file is not a regular file, too large, not UTF-8 text, not valid TOML (also when
+        nested too deeply), or has unknown sections/keys or invalid values; the message
+        names the file.
     FileNotFoundError
         The file does not exist.
     """
     p = Path(path)
-    if not p.is_file():
+    if not os.path.lexists(p):
         raise FileNotFoundError(f"configuration file not found: {p}")
+    text = read_text_file(p, "configuration file", error=ConfigError)
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{p}: invalid TOML: nested too deeply") from None
     try:
         return config_from_dict(data)
     except ConfigError as exc:

@@ -9,13 +9,15 @@ temporary file and renames it onto the cache entry (atomic on POSIX).  Without a
 (or if compilation fails) the original Function is returned — it runs in CasADi's virtual
 machine, slower but identical — and a :class:`RuntimeWarning` says so.
 
+Cache folder: the ``casadi`` folder of the toolbox's user cache (:mod:`dmeda_ctrl.cache`:
+``$DMEDA_CACHE_DIR/casadi``, else ``$XDG_CACHE_HOME/dmeda_ctrl/casadi``, default
+``~/.cache/dmeda_ctrl/casadi``), capped at ``$DMEDA_CACHE_MAX_BYTES`` with least-recently-used
+eviction; ``dmeda cache info|clear`` shows and empties it.
+
 :func:`compile_cached` goes one step further for Functions that are expensive to *build*
 (the simulator's ``mapaccum`` chunk): the library is looked up under a *recipe* key — a
 digest of what the Function is made from (the serialised model Functions, the step, the
 builder's source) — so a cached library is loaded without building the Function at all.
-
-Cache folder: ``$DMEDA_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/dmeda_ctrl/casadi``
-(default ``~/.cache/dmeda_ctrl/casadi``), else a folder in the system temp directory.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from dmeda_ctrl import cache
 from dmeda_ctrl.errors import ModelError
 
 __all__ = ["CompiledFunction", "compile_function", "compile_cached", "cache_dir", "DEFAULT_FLAGS"]
@@ -73,24 +76,9 @@ def cache_dir() -> Path:
     Returns
     -------
     Path
-        ``$DMEDA_CACHE_DIR``, else ``$XDG_CACHE_HOME/dmeda_ctrl/casadi``, else a folder in the
-        system temp directory.
+        ``dmeda_ctrl.cache.cache_dir("casadi")``.
     """
-    env = os.environ.get("DMEDA_CACHE_DIR")
-    if env:
-        base = Path(env)
-    else:
-        xdg = os.environ.get("XDG_CACHE_HOME")
-        base = (Path(xdg) if xdg else Path.home() / ".cache") / "dmeda_ctrl" / "casadi"
-    try:
-        base.mkdir(parents=True, exist_ok=True)
-        if os.access(base, os.W_OK):
-            return base
-    except OSError:
-        pass
-    fallback = Path(tempfile.gettempdir()) / f"dmeda_ctrl_casadi_{os.getuid()}"
-    fallback.mkdir(parents=True, exist_ok=True)
-    return fallback
+    return cache.cache_dir("casadi")
 
 
 def _compiler() -> str | None:
@@ -124,6 +112,8 @@ def _build_library(f: ca.Function, code: str, cc: str, flags: tuple[str, ...], t
             first = (proc.stderr.strip().splitlines() or ["?"])[0]
             return f"compilation failed: {first}"
         os.replace(lib, target)
+    if target.parent == cache_dir():
+        cache.enforce_size_limit("casadi", keep=[target])
     return None
 
 
@@ -134,6 +124,8 @@ def _code(f: ca.Function) -> str:
 
 
 def _load(f_name: str, target: Path, start: float, cached: bool) -> CompiledFunction | None:
+    if cached:
+        cache.touch(target)  # least-recently-used order of the size cap
     try:
         ext = ca.external(f_name, str(target))
     except RuntimeError:

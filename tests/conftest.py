@@ -11,6 +11,8 @@ import matplotlib
 import pytest
 from hypothesis import settings
 
+from dmeda_ctrl import datasets as _datasets
+
 matplotlib.use("Agg")
 
 # CI explores the same hypothesis examples on every run (a property failure there is
@@ -20,8 +22,9 @@ if os.environ.get("CI"):
     settings.load_profile("ci")
 
 REPO = Path(__file__).resolve().parents[1]
-#: Third-party benchmark data beside the checkout (may be absent outside the dev setup).
-SHARED_BENCHMARKS = REPO.parent / "shared" / "benchmarks" / "movingai"
+#: Third-party benchmark data: $DMEDA_DATA/movingai, else ../shared/benchmarks/movingai
+#: beside the checkout (dmeda_ctrl.datasets); may be absent outside the dev setup.
+SHARED_BENCHMARKS = _datasets.movingai_dir()
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 
 
@@ -38,6 +41,32 @@ def _register_fixture_module(name: str, path: Path) -> None:
 
 #: FMUs built once per test process, shared by tests/test_fmu_*.py (``import dmeda_fmu_test_cache``).
 _register_fixture_module("dmeda_fmu_test_cache", FIXTURES / "fmu" / "fmu_cache.py")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def installed_package() -> Path:
+    """The folder of the :mod:`dmeda_ctrl` under test; with ``DMEDA_TEST_INSTALLED=1`` it must
+    be the installed copy in this interpreter's site-packages (``.ci/test``), not a checkout.
+
+    Session-scoped and automatic, so every xdist worker checks its own imports.
+    """
+    import sysconfig
+
+    import dmeda_ctrl
+    import dmeda_ctrl.models
+
+    package = Path(dmeda_ctrl.__file__).resolve().parent
+    if os.environ.get("DMEDA_TEST_INSTALLED") == "1":
+        site = {Path(sysconfig.get_paths()[k]).resolve() for k in ("purelib", "platlib")}
+        for module in (dmeda_ctrl, dmeda_ctrl.models):
+            where = Path(module.__file__).resolve()
+            if not any(s in where.parents for s in site):
+                pytest.fail(
+                    f"DMEDA_TEST_INSTALLED=1 but {module.__name__} was imported from {where}, "
+                    f"not from site-packages ({', '.join(map(str, sorted(site)))})",
+                    pytrace=False,
+                )
+    return package
 
 
 def run_cli(*args: str, check: bool = False, timeout: float = 600) -> subprocess.CompletedProcess:
@@ -59,7 +88,15 @@ def cli():
 
 @pytest.fixture(scope="session")
 def movingai_dir() -> Path:
-    """Folder of the Moving AI benchmarks in ../shared; skips if absent."""
-    if not SHARED_BENCHMARKS.is_dir():
-        pytest.skip("shared Moving AI benchmarks not available")
+    """Folder of the Moving AI benchmarks (``dmeda_ctrl.datasets.movingai_dir``).
+
+    Absent data skips the test locally; under CI (``$CI`` set) it FAILS, so a CI run can
+    never pass silently without the benchmark data.
+    """
+    if SHARED_BENCHMARKS is None or not SHARED_BENCHMARKS.is_dir():
+        where = SHARED_BENCHMARKS if SHARED_BENCHMARKS is not None else "(no data folder)"
+        message = f"Moving AI benchmarks not found at {where}; set {_datasets.DATA_ENV}"
+        if os.environ.get("CI"):
+            pytest.fail(message + " (CI is set: the benchmark data is required)")
+        pytest.skip(message)
     return SHARED_BENCHMARKS

@@ -37,7 +37,13 @@ def test_plant_fmu_variables_and_defaults(fmi):
         assert var[name].initial == "exact" and float(var[name].start) == 0.0
     for name in ("tau_r", "tau_l", "force_x", "force_y", "force_theta", "accel_v", "accel_omega"):
         assert var[name].causality == "input" and float(var[name].start) == 0.0
-    assert all(v.unit is None for v in md.modelVariables)
+    from dmeda_ctrl.models.plant import PLANT_DISTURBANCES, PLANT_INPUTS, PLANT_PARAMETERS, PLANT_STATES
+
+    for lay in (PLANT_STATES, PLANT_INPUTS, PLANT_DISTURBANCES, PLANT_PARAMETERS):
+        for sig in lay:
+            assert var[sig.name].unit == (sig.unit or None), sig.name
+            assert var[sig.name].description == sig.description
+    assert {u.name for u in md.unitDefinitions} >= {"m", "rad", "m/s", "rad/s", "N.m", "kg", "kg.m2"}
     if fmi == 3:
         assert md.fmiVersion == "3.0" and md.modelExchange is not None and md.coSimulation is None
         assert [d.variable.name for d in md.derivatives] == [f"der({n})" for n in STATES]
@@ -113,13 +119,14 @@ def test_plant_parameters_are_tunable():
     assert relative_difference(fmu, default) > 1e-2
 
 
-def test_plant_me_runs_with_fmpy_euler():
-    """No event indicators: fmi3GetEventIndicators(n=0) returns OK, so Euler works."""
+@pytest.mark.parametrize("fmi", [3, 2])
+def test_plant_me_runs_with_fmpy_euler(fmi):
+    """No event indicators: fmi3/fmi2GetEventIndicators(n=0) return OK, so Euler works."""
     from dmeda_ctrl.fmu.compare import plant_solution
     from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
 
     res = simulate_with_fmpy(
-        cache.plant_fmu(3),
+        cache.plant_fmu(fmi, "me"),
         duration=1.0,
         step=1e-4,
         solver="Euler",
@@ -137,8 +144,8 @@ def test_plant_cs_matches_rk4_at_same_step_and_cvodes_to_h4():
 
     from dmeda_ctrl.fmu.build import rk4_step_function
     from dmeda_ctrl.fmu.compare import plant_solution, rk4_fixed
+    from dmeda_ctrl.fmu.robot import plant_spec
     from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
-    from dmeda_ctrl.fmu.spec import plant_spec
 
     spec = plant_spec()
     step = rk4_step_function(spec)
@@ -167,8 +174,8 @@ def test_cs_internal_substeps_split_the_communication_step():
     """A 10 ms communication step runs ten 1 ms RK4 steps inside the FMU."""
     from dmeda_ctrl.fmu.build import rk4_step_function
     from dmeda_ctrl.fmu.compare import rk4_fixed
+    from dmeda_ctrl.fmu.robot import plant_spec
     from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
-    from dmeda_ctrl.fmu.spec import plant_spec
 
     res = simulate_with_fmpy(
         cache.plant_fmu(2), duration=1.0, step=1e-2, start_values={"tau_r": 1.0, "tau_l": 0.9, "v": 0.5}
@@ -184,6 +191,24 @@ def test_cs_internal_substeps_split_the_communication_step():
         np.array(RobotParameters().as_vector()),
     )
     assert np.max(np.abs(fmu - ref[::10])) < 1e-9
+
+
+@pytest.mark.parametrize("fmi", [3, 2])
+def test_cs_substeps_advance_time_in_a_time_varying_model(fmi):
+    """Closed-loop CS FMU (RK4 at 1 ms inside) at a 10 ms communication step = native RK4 at
+    1 ms, sampled every 10th step, to 1e-9: each of the ten sub-steps runs at its own time
+    (the reference is time-varying; the mutant ``tk = t0`` in ``c/dmeda_core.h``, all
+    sub-steps at the step's start time, differs by 4.6e-3 relative — the autonomous plant
+    of the test above cannot see it)."""
+    from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
+    from dmeda_ctrl.models.simulate import simulate
+
+    loop = cache.closed_loop("circle")
+    res = simulate_with_fmpy(cache.closed_loop_fmu("circle", fmi, "cs"), duration=2.0, step=1e-2)
+    t, fmu = _states(res, loop.state_names)
+    native = simulate(loop, 2.0, 1e-3, method="rk4")
+    assert t.size == 201 and np.allclose(t, native.t[::10])
+    assert np.max(np.abs(fmu - native.states[::10]) / (1 + np.abs(native.states[::10]))) < 1e-9
 
 
 @pytest.mark.parametrize("reference", ["line", "circle"])

@@ -16,14 +16,46 @@ import sys
 import zlib
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextvars import ContextVar, Token
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from dmeda_ctrl.errors import BenchmarkError, ConfigError
+from dmeda_ctrl.extras import missing_extra
 
-__all__ = ["Task", "task_seeds", "Executor", "executor", "run_task", "map_tasks", "EXECUTORS"]
+try:
+    from tqdm import tqdm
+except ModuleNotFoundError as exc:  # pip install 'dmeda-ctrl[bench]'
+    raise missing_extra(exc, "bench", "dmeda bench") from None
+
+__all__ = [
+    "Task",
+    "task_seeds",
+    "Executor",
+    "executor",
+    "run_task",
+    "map_tasks",
+    "progress_default",
+    "EXECUTORS",
+]
+
+#: Whether progress bars are wanted, set by an :class:`Executor` used as a context manager so
+#: that pools started inside one of its tasks (Table 1 / Fig. 7 run their own) show theirs too.
+_PROGRESS: ContextVar[bool] = ContextVar("dmeda_bench_progress", default=False)
+
+
+def progress_default() -> bool:
+    """Whether a progress bar is wanted where the caller did not say.
+
+    Returns
+    -------
+    bool
+        True inside ``with Executor(..., progress=True):`` (``dmeda bench`` in a terminal).
+    """
+    return _PROGRESS.get()
+
 
 EXECUTORS = ("serial", "process", "dask")
 
@@ -38,14 +70,40 @@ class Task:
 
 
 def run_task(task: Task) -> Any:
-    """Import and call the task's function (what the workers execute)."""
+    """Import and call the task's function (what the workers execute).
+
+    Parameters
+    ----------
+    task : Task
+        The function name and its keyword arguments.
+
+    Returns
+    -------
+    object
+        What the function returned.
+    """
     module, _, name = task.function.partition(":")
     fn = getattr(importlib.import_module(module), name)
     return fn(**task.kwargs)
 
 
 def task_seeds(master: int, experiment: str, n: int) -> list[int]:
-    """*n* independent 32-bit seeds for *experiment* from the *master* seed (SeedSequence.spawn)."""
+    """*n* independent 32-bit seeds for *experiment* from the *master* seed (SeedSequence.spawn).
+
+    Parameters
+    ----------
+    master : int
+        The master seed (``dmeda bench --seed``), >= 0.
+    experiment : str
+        The experiment's key (its CRC-32 is mixed into the seed sequence).
+    n : int
+        Number of seeds.
+
+    Returns
+    -------
+    list of int
+        The seeds, independent of the worker scheduling.
+    """
     if isinstance(master, bool) or not isinstance(master, (int, np.integer)) or master < 0:
         raise ConfigError(f"seed must be a non-negative integer, got {master!r}")
     key = zlib.crc32(experiment.encode("utf-8"))
@@ -83,12 +141,16 @@ class Executor:
         self.progress = bool(progress)
         self._client = None
         self._pool: ProcessPoolExecutor | None = None
+        self._tokens: list[Token[bool]] = []
 
     # -- lifecycle ---------------------------------------------------------------
     def __enter__(self) -> Executor:
+        self._tokens.append(_PROGRESS.set(self.progress or _PROGRESS.get()))
         return self
 
     def __exit__(self, *exc: Any) -> None:
+        if self._tokens:
+            _PROGRESS.reset(self._tokens.pop())
         self.close()
 
     def close(self) -> None:
@@ -121,7 +183,20 @@ class Executor:
 
     # -- mapping -----------------------------------------------------------------
     def map(self, tasks: Sequence[Task], description: str = "") -> list[Any]:
-        """Run *tasks*; return their results in order (errors propagate)."""
+        """Run *tasks*; return their results in order (errors propagate).
+
+        Parameters
+        ----------
+        tasks : sequence of Task
+            The work.
+        description : str
+            Label of the progress bar.
+
+        Returns
+        -------
+        list
+            One result per task, in task order.
+        """
         tasks = list(tasks)
         if not tasks:
             return []
@@ -156,33 +231,57 @@ class Executor:
             bar.close()
 
 
-class _NoBar:
-    def update(self, n: int = 1) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
-def _bar(total: int, description: str, enabled: bool):
-    if not enabled:
-        return _NoBar()
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover
-        return _NoBar()
-    return tqdm(total=total, desc=description, file=sys.stderr, leave=False, disable=not sys.stderr.isatty())
+def _bar(total: int, description: str, enabled: bool) -> tqdm:
+    """A tqdm bar on stderr, shown only when *enabled* and stderr is a terminal."""
+    return tqdm(
+        total=total,
+        desc=description,
+        file=sys.stderr,
+        leave=False,
+        disable=not (enabled and sys.stderr.isatty()),
+    )
 
 
 def executor(
     kind: str = "process", workers: int | None = None, scheduler: Any = None, progress: bool = False
 ) -> Executor:
-    """Factory for :class:`Executor` (``workers`` default: 2, capped at the CPU count)."""
+    """Factory for :class:`Executor` (``workers`` default: 2, capped at the CPU count).
+
+    Parameters
+    ----------
+    kind : {"serial", "process", "dask"}
+        Where tasks run.
+    workers : int, optional
+        Local processes.
+    scheduler : str or distributed.Client, optional
+        dask scheduler (``kind="dask"``).
+    progress : bool
+        Progress bars on a terminal.
+
+    Returns
+    -------
+    Executor
+    """
     if workers is None:
         workers = max(1, min(2, os.cpu_count() or 1))
     return Executor(kind, workers, scheduler, progress)
 
 
 def map_tasks(ex: Executor | None, tasks: Sequence[Task], description: str = "") -> list[Any]:
-    """``ex.map(tasks)`` or a serial run when *ex* is None."""
+    """``ex.map(tasks)`` or a serial run when *ex* is None.
+
+    Parameters
+    ----------
+    ex : Executor or None
+        The executor.
+    tasks : sequence of Task
+        The work.
+    description : str
+        Label of the progress bar.
+
+    Returns
+    -------
+    list
+        One result per task, in task order.
+    """
     return (ex or Executor("serial")).map(tasks, description)

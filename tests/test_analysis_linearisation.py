@@ -18,7 +18,7 @@ from dmeda_ctrl.analysis.error_models import (
     tracking_error_loop,
     tracking_error_model,
 )
-from dmeda_ctrl.analysis.linearise import finite_difference_jacobians, linearise, linearise_along
+from dmeda_ctrl.analysis.linearisation import finite_difference_jacobians, linearise_along, linearise_function
 from dmeda_ctrl.analysis.stability import lyapunov_check, stability
 from dmeda_ctrl.config import ESOGains, KinematicGains, default_config
 from dmeda_ctrl.errors import AnalysisError
@@ -37,7 +37,7 @@ def _sorted(p):
 
 @pytest.mark.parametrize("beta1,beta2", [(160.0, 110.0), (10.0, 5.0), (3.0, 40.0), (1e3, 2e4)])
 def test_linearised_eso_poles_are_roots_of_characteristic_polynomial(beta1, beta2):
-    lin = linearise(eso_model(ESOGains(beta1, beta2)).f, _eso_point(), states="z", inputs=("y", "u"))
+    lin = linearise_function(eso_model(ESOGains(beta1, beta2)).f, _eso_point(), states="z", inputs=("y", "u"))
     assert lin.A.shape == (4, 4) and lin.B.shape == (4, 4)
     expected = _sorted(np.roots([1.0, beta1, beta2]))
     for ch in (0, 1):  # per channel: states (z1_i, z2_i) = (ch, ch + 2)
@@ -50,7 +50,9 @@ def test_linearised_eso_poles_are_roots_of_characteristic_polynomial(beta1, beta
 
 @pytest.mark.parametrize("w", [0.5, 20.0, 40.0, 300.0])
 def test_bandwidth_parameterisation_gives_double_pole(w):
-    lin = linearise(eso_model(ESOGains.from_bandwidth(w)).f, _eso_point(), states="z", inputs=("y", "u"))
+    lin = linearise_function(
+        eso_model(ESOGains.from_bandwidth(w)).f, _eso_point(), states="z", inputs=("y", "u")
+    )
     sub = lin.A[np.ix_([0, 2], [0, 2])]
     # characteristic polynomial (s + w)^2 exactly; eigenvalues of a double pole are only
     # accurate to ~sqrt(eps), so they are compared with a looser tolerance
@@ -59,7 +61,7 @@ def test_bandwidth_parameterisation_gives_double_pole(w):
 
 
 def test_statespace_has_named_signals():
-    lin = linearise(
+    lin = linearise_function(
         eso_model().f,
         _eso_point(),
         states="z",
@@ -101,7 +103,7 @@ def test_plant_jacobians_match_finite_differences():
             [*rng.normal(size=2), rng.uniform(-3, 3), rng.uniform(0.05, 1.0), rng.uniform(0.05, 0.5)]
         )
         point = {"x": x, "u": rng.normal(size=2), "p": plant.p0, "w": rng.normal(size=5)}
-        lin = linearise(plant.f, point, states="x", inputs=("u", "w"))
+        lin = linearise_function(plant.f, point, states="x", inputs=("u", "w"))
         A, B = finite_difference_jacobians(plant.f, point, states="x", inputs=("u", "w"), step=1e-7)
         np.testing.assert_allclose(lin.A, A, rtol=1e-6, atol=1e-6)
         np.testing.assert_allclose(lin.B, B, rtol=1e-6, atol=1e-6)
@@ -110,21 +112,21 @@ def test_plant_jacobians_match_finite_differences():
 def test_fal_eso_and_tracking_loop_jacobians_match_finite_differences():
     eso = eso_model(ESOGains(40.0, 400.0, alpha=0.5, delta=0.01))
     point = {"z": np.array([0.6, 0.1, -0.3, 0.2]), "y": np.array([0.5, 0.0]), "u": np.array([0.2, -0.1])}
-    lin = linearise(eso.f, point, states="z", inputs=("y", "u"))  # |e| = 0.1 > delta: power branch
+    lin = linearise_function(eso.f, point, states="z", inputs=("y", "u"))  # |e| = 0.1 > delta: power branch
     A, B = finite_difference_jacobians(eso.f, point, states="z", inputs=("y", "u"), step=1e-7)
     np.testing.assert_allclose(lin.A, A, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(lin.B, B, rtol=1e-6, atol=1e-6)
     loop = tracking_error_loop()
     x = loop.x0 + np.array([0.01, -0.02, 0.03, 0.05, 0.1, 0.0, 0.0, 0.1, -0.1])
     point = {"x": x, "w": np.zeros(5)}
-    lin = linearise(loop.f, point, states="x", inputs=("w",))
+    lin = linearise_function(loop.f, point, states="x", inputs=("w",))
     A, B = finite_difference_jacobians(loop.f, point, states="x", inputs=("w",), step=1e-7)
     np.testing.assert_allclose(lin.A, A, rtol=1e-5, atol=1e-5 * np.abs(lin.A).max())
 
 
 def test_fal_eso_linear_zone_poles():
     g = ESOGains(160.0, 110.0, alpha=0.5, delta=0.01)
-    lin = linearise(eso_model(g).f, _eso_point(), states="z", inputs=("y", "u"))
+    lin = linearise_function(eso_model(g).f, _eso_point(), states="z", inputs=("y", "u"))
     got = _sorted(np.linalg.eigvals(lin.A[np.ix_([0, 2], [0, 2])]))
     np.testing.assert_allclose(got, _sorted(np.roots([1.0, 160.0, g.linear_zone_beta2])), rtol=1e-9)
 
@@ -217,23 +219,23 @@ def test_full_loop_with_friction_small_signal_instability_band_is_reported():
 def test_linearise_rejects_bad_requests():
     f = eso_model().f
     with pytest.raises(AnalysisError, match="misses input"):
-        linearise(f, {"z": np.zeros(4), "y": np.zeros(2)}, states="z", inputs=("y",))
+        linearise_function(f, {"z": np.zeros(4), "y": np.zeros(2)}, states="z", inputs=("y",))
     with pytest.raises(AnalysisError, match="unknown input"):
-        linearise(f, {**_eso_point(), "q": 1.0}, states="z", inputs=("y",))
+        linearise_function(f, {**_eso_point(), "q": 1.0}, states="z", inputs=("y",))
     with pytest.raises(AnalysisError, match="not finite"):
-        linearise(f, {**_eso_point(), "y": [np.nan, 0.0]}, states="z", inputs=("y",))
+        linearise_function(f, {**_eso_point(), "y": [np.nan, 0.0]}, states="z", inputs=("y",))
     with pytest.raises(AnalysisError, match="needs 2 values"):
-        linearise(f, {**_eso_point(), "y": [0.0]}, states="z", inputs=("y",))
+        linearise_function(f, {**_eso_point(), "y": [0.0]}, states="z", inputs=("y",))
     with pytest.raises(AnalysisError, match="no input 'x'"):
-        linearise(f, _eso_point(), states="x", inputs=("y",))
+        linearise_function(f, _eso_point(), states="x", inputs=("y",))
     with pytest.raises(AnalysisError, match="casadi.Function"):
-        linearise(lambda x: x, {}, states="x")
+        linearise_function(lambda x: x, {}, states="x")
     with pytest.raises(AnalysisError, match="at least one"):
         linearise_along(f, [], lambda t: _eso_point(), states="z")
     with pytest.raises(AnalysisError, match="not the size"):
         xs = ca.SX.sym("x", 2)
         g = ca.Function("g", [xs], [xs[0]], ["x"], ["y"])
-        linearise(g, {"x": [0, 0]}, states="x", inputs=())
+        linearise_function(g, {"x": [0, 0]}, states="x", inputs=())
 
 
 def test_full_loop_step_response_matches_models_simulation():
@@ -258,3 +260,81 @@ def test_full_loop_step_response_matches_models_simulation():
     assert np.abs(z2_sim[-1] - amp) < 0.02 * amp
     v_sim = res.states[:, 3] - 0.5
     assert np.abs(v_sim - y[3]).max() < 0.02 * np.abs(y[3]).max() + 1e-12
+
+
+# --------------------------------------------------------------------------- linearise(ode, x0, u0, p0)
+def test_linearise_any_model_names_its_signals():
+    from dmeda_ctrl.analysis import linearise
+    from examples.cartpole import cartpole_system, plant_polynomials
+
+    model = cartpole_system().derive()
+    sys = linearise(model)  # hanging equilibrium at the defaults
+    assert isinstance(sys, control.StateSpace)
+    assert sys.state_labels == ["x", "theta", "dx", "dtheta"] and sys.input_labels == ["F"]
+    assert sys.output_labels == sys.state_labels
+    _q, d = plant_polynomials(model.p0)
+    np.testing.assert_allclose(_sorted(np.linalg.eigvals(sys.A)), _sorted(np.roots(d[::-1])), atol=1e-12)
+    part = linearise(model, outputs=["x"])
+    assert part.output_labels == ["x"] and part.C.shape == (1, 4)
+    with pytest.raises(AnalysisError, match="unknown output 'y'"):
+        linearise(model, outputs=["y"])
+    with pytest.raises(AnalysisError, match="not an equilibrium"):
+        linearise(model, x0=[0.0, 0.3, 0.0, 0.0])
+    tilted = linearise(model, x0=[0.0, 0.3, 0.0, 0.0], equilibrium=False)
+    assert not np.allclose(tilted.A, sys.A)
+    # a bare Function: default names, parameters needed
+    with pytest.raises(AnalysisError, match="p0 is needed"):
+        linearise(model.ode(), x0=np.zeros(4))
+    bare = linearise(model.ode(), np.zeros(4), [0.0], model.p0, states=["a", "b", "c", "d"])
+    assert bare.state_labels == ["a", "b", "c", "d"] and bare.input_labels == ["u"]
+    with pytest.raises(AnalysisError, match="inputs x, u, p"):
+        linearise(eso_model().f)
+
+
+def test_closed_loop_statespace_uses_layout_names():
+    from dmeda_ctrl.models.closed_loop import closed_loop
+
+    loop = closed_loop(reference="line")
+    x0 = loop.x0()
+    lin = linearise_function(loop, {"x": x0, "t": 0.0, "p": loop.p0}, states="x", inputs=())
+    assert lin.to_statespace().state_labels == list(loop.states.names)
+    plant = plant_model()
+    point = {"x": [0, 0, 0, 0.5, 0], "u": [0, 0], "p": plant.p0, "w": np.zeros(5)}
+    sys = linearise_function(plant, point, inputs=("u", "w")).to_statespace()
+    assert sys.input_labels == [
+        "tau_r",
+        "tau_l",
+        "force_x",
+        "force_y",
+        "force_theta",
+        "accel_v",
+        "accel_omega",
+    ]
+
+
+def test_stability_and_margins_on_the_cartpole_adrc_loop():
+    """Margins of the ADRC loop cut at the force: |L(jω_gc)| = 1 and 180° + ∠L(jω_gc) = PM
+    (1e-6); the loop closed with a Padé delay of 0.9·DM is stable, of 1.1·DM unstable."""
+    from dmeda_ctrl.analysis import linearise
+    from dmeda_ctrl.analysis.stability import rhp_pole_count, stability, stability_margins
+    from examples import cartpole
+
+    model = cartpole.cartpole_system().derive()
+    loop = cartpole.adrc_controller(model, "x", 1.0, 1.5, 8.0)
+    L = cartpole._loop_transfer(loop)
+    m = stability_margins(L)
+    assert m.input == "F_applied" and m.output == "minus_F_command"
+    gain = L(1j * m.gain_crossover_rad_s)
+    assert abs(gain) == pytest.approx(1.0, rel=1e-6)
+    assert 180.0 + np.degrees(np.angle(gain)) == pytest.approx(m.phase_margin_deg, rel=1e-6)
+    st = stability(linearise_function(loop, {"x": np.zeros(7), "u": [0.0], "p": model.p0}, inputs=()))
+    assert st.stable == m.closed_loop_stable is True
+    assert st.state_names[:2] == ("x", "theta")
+    for factor, stable in ((0.9, True), (1.1, False)):
+        num, den = control.pade(factor * m.delay_margin_s, 6)
+        closed = control.feedback(control.series(control.tf(num, den), L), 1)
+        assert bool(np.all(np.real(control.poles(closed)) < 0)) is stable
+    assert rhp_pole_count([1e-9, -1e-9, -3.0 + 4j, -3.0 - 4j]) == 0
+    assert rhp_pole_count([0.5, -2.0]) == 1
+    with pytest.raises(AnalysisError, match="name one"):
+        stability_margins(linearise(model))
