@@ -18,6 +18,9 @@ from dmeda_ctrl.models.metrics import tracking_metrics
 from dmeda_ctrl.models.run_metrics import MetricsAccumulator
 from dmeda_ctrl.models.simulate import simulate
 
+#: Length of the closed loop's parameter vector (plant, kinematic, ESO parameters).
+N_P = closed_loop().parameters.size
+
 
 def _rel(a: float, b: float) -> float:
     return abs(a - b) / max(abs(b), 1e-300)
@@ -70,9 +73,9 @@ def test_a_diverged_run_is_marked_and_the_others_go_on():
 @pytest.mark.parametrize(
     "parameters, kwargs, error, match",
     [
-        (np.zeros((2, 3)), {}, ModelError, "parameters must be N x 18"),
+        (np.zeros((2, 3)), {}, ModelError, f"parameters must be N x {N_P}"),
         ([{"mas": 20.0}], {}, ModelError, "did you mean 'mass'"),
-        (np.full((1, 18), np.nan), {}, ModelError, "not finite"),
+        (np.full((1, N_P), np.nan), {}, ModelError, "not finite"),
         (
             [{}],
             {"trace_every": 10, "trace_signals": ("xx",)},
