@@ -20,13 +20,8 @@ from numpydoc.docscrape import FunctionDoc
 PENDING: frozenset[str] = frozenset(
     {
         "dmeda_ctrl.analysis.observer_sim",
-        "dmeda_ctrl.bench.control",
-        "dmeda_ctrl.bench.exp_control",
         "dmeda_ctrl.bench.exp_planning",
         "dmeda_ctrl.demo.fmu",
-        "dmeda_ctrl.models.benchmark",
-        "dmeda_ctrl.models.results",
-        "dmeda_ctrl.models.simulate",
     }
 )
 

@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.config import RECOMMENDED_ESO_BANDWIDTH, Config, DynamicGains, ESOGains
-from dmeda_ctrl.errors import ConfigError, ModelError, SimulationError
+from dmeda_ctrl.errors import ConfigError, LimitError, ModelError, SimulationError
 from dmeda_ctrl.models import compiled as compiled_mod
 from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
 from dmeda_ctrl.models.disturbance import DisturbanceSpec, step
+from dmeda_ctrl.models.fixed_step import clear_cache
 from dmeda_ctrl.models.simulate import simulate
 
 PAPER = Config(eso=ESOGains.paper())
@@ -155,7 +156,10 @@ def test_torque_limit_and_eso_switch():
         ({"duration": -1.0}, ConfigError, "duration must be > 0"),
         ({"duration": float("nan")}, ConfigError, "duration must be finite"),
         ({"duration": 1.0, "dt": 0.0}, ConfigError, "dt must be > 0"),
-        ({"duration": 1.0, "dt": 2.0}, ModelError, "must not exceed the duration"),
+        ({"duration": 1.0, "dt": 2.0}, ModelError, r"dt \(2 s\) must be smaller than the duration \(1 s\)"),
+        ({"duration": 1.0, "dt": 1.0}, ModelError, "must be smaller than the duration"),
+        ({"duration": 1.0, "dt": -1e-3}, ConfigError, "dt must be > 0"),
+        ({"duration": 1e7, "dt": 1e-3}, LimitError, "DMEDA_MAX_SAMPLES"),
         ({"duration": 1.0, "method": "euler"}, ModelError, "method must be one of rk4, cvodes"),
         ({"duration": 1.0, "x0": np.zeros(3)}, ModelError, "x0 must be 9 finite numbers"),
         ({"duration": 1.0, "p": np.full(18, np.nan)}, ModelError, "p must be 19 finite numbers"),
@@ -172,9 +176,11 @@ def test_vm_fallback_without_compiler_gives_same_result(monkeypatch, tmp_path):
     loop = closed_loop(reference="circle")
     fast = simulate(loop, 2.0, dt=1e-3)
     monkeypatch.setattr(compiled_mod, "_compiler", lambda: None)
+    clear_cache()  # the compiled simulator of the first run is kept in memory
     with pytest.warns(RuntimeWarning, match="no C compiler found"):
         slow = simulate(loop, 2.0, dt=1e-3)
     assert slow.meta["compiled"] is False
+    clear_cache()
     np.testing.assert_allclose(slow.states, fast.states, rtol=1e-12, atol=1e-12)
 
 
