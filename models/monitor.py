@@ -265,6 +265,8 @@ class DivergenceMonitor:
         """
         if self.method == "cvodes":
             hint = "the adaptive solver diverges too: the closed loop is unstable at these settings"
+        elif self.method == "fmu":
+            hint = "try a smaller communication step (--step)"
         else:
             hint = f"try --dt {self.suggested_dt():g} / --method cvodes"
         raise DivergenceError(f"diverged at t = {t:.6g} s: {reason}; {hint}", t=float(t), reason=reason)

@@ -196,8 +196,8 @@ def test_simulate_refuses_negative_mass_via_declared_min(cli, tmp_path):
     bad = _md_rewrite(
         cache.plant_fmu(2),
         tmp_path / "plant.fmu",
-        b'initial="exact"><Real start="20.0"/>',
-        b'initial="exact"><Real start="20.0" min="1e-06"/>',
+        b'initial="exact"><Real unit="kg" start="20.0"/>',
+        b'initial="exact"><Real unit="kg" start="20.0" min="1e-06"/>',
     )
     proc = cli("fmu", "simulate", str(bad), "--set", "mass=-20", "--duration", "0.1")
     assert (

@@ -16,16 +16,20 @@ circle with the paper's constant disturbance:
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import casadi as ca
 import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 import numpy as np
 import pytest
 
+from dmeda_ctrl.models.plant import PLANT_DISTURBANCES
+
 DURATION = 4.0
 TAU = ("tau_r", "tau_l")
 
 
-def _fmu_loop(loop, fmi: int, h: float, tmp_path) -> np.ndarray:
+def _fmu_loop(loop, fmi: int, h: float, tmp_path, duration: float = DURATION) -> np.ndarray:
     """Plant states at every communication point from the two CS FMUs."""
     meas = loop.states.group("plant").names
     pp = loop.parameters.group("plant")
@@ -39,7 +43,7 @@ def _fmu_loop(loop, fmi: int, h: float, tmp_path) -> np.ndarray:
     ctrl = cache.RawFMU(cache.controller_fmu("circle", fmi, "cs"), "cs", tmp_path)
     w_names = [v for v in plant.names("input") if v not in TAU]
     w_fn = _disturbance(loop)
-    n = int(round(DURATION / h))
+    n = int(round(duration / h))
     out = np.empty((n + 1, len(meas)))
     out[0] = plant.get(meas)
     try:
@@ -162,3 +166,56 @@ def test_cli_model_and_kind_conflict_exits_2(cli, tmp_path):
     assert proc.returncode == 2 and "--model FILE.py:FUNC goes with --kind model" in proc.stderr
     proc = cli("fmu", "export", "--kind", "plant", "--model", "x.py:f", "--out", str(tmp_path / "m.fmu"))
     assert proc.returncode == 2 and not list(tmp_path.iterdir())
+
+
+def _two_fmu_system(tmp_path, fmi: int, h: float, duration: float, loop) -> Path:
+    """A TOML system file: the plant FMU and the controller FMU, nothing native."""
+    plant, ctrl = tmp_path / "robot.fmu", tmp_path / "controller.fmu"
+    plant.write_bytes(cache.plant_fmu(fmi, "cs").read_bytes())
+    ctrl.write_bytes(cache.controller_fmu("circle", fmi, "cs").read_bytes())
+    meas = loop.states.group("plant").names
+    w = _disturbance(loop)(0.0)
+    lines = ["[fmus]", f'plant = "{plant.name}"', f'ctrl = "{ctrl.name}"', "", "[start]"]
+    lines += [f'"plant.{n}" = {float(v)!r}' for n, v in zip(meas, loop.x0()[:5])]
+    lines += [f'"plant.{n}" = {float(v)!r}' for n, v in zip(PLANT_DISTURBANCES.names, w)]
+    lines += ["", "[simulation]", f"step = {h!r}", f"duration = {duration!r}", 'order = "jacobi"']
+    for n in meas:
+        lines += ["", "[[connections]]", f'from = "plant.{n}"', f'to = "ctrl.{n}"']
+    for n in TAU:
+        lines += ["", "[[connections]]", f'from = "ctrl.{n}"', f'to = "plant.{n}"']
+    path = tmp_path / "two_fmus.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("fmi", [3, 2])
+def test_two_fmu_system_file_reproduces_the_native_closed_loop(fmi, cli, tmp_path):
+    """``dmeda fmu cosim --system`` on plant FMU + controller FMU (a TOML file, no native
+    block): equal to the hand-written loop over the same FMUs (1e-9 m) and within the
+    zero-order hold's v_r h / 2 (+ 5 %) of the native continuous loop at h = 1 ms."""
+    import csv
+
+    from dmeda_ctrl.models.simulate import simulate
+
+    loop, h, duration = cache.closed_loop("circle"), 1e-3, 1.0
+    w = _disturbance(loop)
+    assert np.allclose(w(0.0), w(0.73)), "the start-value disturbance below assumes a constant one"
+    out = tmp_path / "run.csv"
+    proc = cli("fmu", "cosim", "--system", str(_two_fmu_system(tmp_path, fmi, h, duration, loop)),
+               "--csv", str(out), "--json")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    with out.open() as f:
+        rows = list(csv.DictReader(f))
+    meas = loop.states.group("plant").names
+    system = np.array([[float(r[f"plant.{n}"]) for n in meas] for r in rows])
+    hand = _fmu_loop(loop, fmi, h, tmp_path, duration)
+    native = simulate(loop, duration, h, method="rk4").states[:, :5]
+    v_r = float(np.max(np.abs([loop.reference.evaluate(t)[3] for t in np.linspace(0.0, duration, 101)])))
+    assert system.shape == hand.shape == native.shape
+    same = _position_difference(system, hand)
+    zoh = _position_difference(system, native)
+    print(
+        f"SYSTEM plant+controller FMI{fmi}: vs hand loop {same:.3g} m, vs native {zoh:.4g} m (v_r h/2 = {v_r * h / 2:.4g})"
+    )
+    assert same < 1e-9
+    assert zoh <= 1.05 * v_r * h / 2

@@ -227,6 +227,7 @@ def test_torques_mapped_onto_parameters_are_refused():
 
 def test_start_values_are_not_forced_onto_calculated_outputs(tmp_path):
     """An output that is not a settable state (initial=calculated) keeps the FMU's own start."""
+    import re
     import zipfile
 
     from dmeda_ctrl.fmu.master import cosimulate
@@ -236,10 +237,10 @@ def test_start_values_are_not_forced_onto_calculated_outputs(tmp_path):
         for info in zin.infolist():
             data = zin.read(info.filename)
             if info.filename == "modelDescription.xml":
-                old = b'causality="output" variability="continuous" initial="exact"><Real start="0.0"/>'
-                new = b'causality="output" variability="continuous" initial="calculated"><Real/>'
-                assert data.count(old) == 5
-                data = data.replace(old, new, 1)  # only x
+                old = rb'causality="output" variability="continuous" initial="exact"><Real unit="([^"]+)" start="0.0"/>'
+                new = rb'causality="output" variability="continuous" initial="calculated"><Real unit="\1"/>'
+                assert len(re.findall(old, data)) == 5
+                data = re.sub(old, new, data, count=1)  # only x
             zout.writestr(info.filename, data)
     loop = cache.closed_loop("line")
     res = cosimulate(dst, loop, duration=0.5, step=1e-3)
@@ -251,14 +252,17 @@ def test_start_values_are_not_forced_onto_calculated_outputs(tmp_path):
 def test_a_diverged_cosimulation_is_an_error():
     """h = 0.5 s is far outside the loop's sampled-data stability: DivergenceError, not 1850 m with exit 0."""
     from dmeda_ctrl.errors import DivergenceError
-    from dmeda_ctrl.fmu.master import cosimulate, position_error_bound
+    from dmeda_ctrl.fmu.master import cosimulate
 
     loop = cache.closed_loop("circle")
-    with pytest.raises(DivergenceError, match=r"diverged at t = .* s: .*exceeds the bound") as err:
+    with pytest.raises(
+        DivergenceError,
+        match=r"diverged at t = .* s: position .* from the reference .*smaller communication step",
+    ) as err:
         cosimulate(cache.plant_fmu(2), loop, duration=2.0, step=0.5)
     assert err.value.t is not None and err.value.t <= 2.0
     ok = cosimulate(cache.plant_fmu(2), loop, duration=1.0, step=1e-3)
-    assert ok.metrics.position_error_max < 0.05 * position_error_bound(ok)
+    assert ok.metrics.position_error_max < 0.05  # m: the same loop tracks the circle
 
 
 def test_me_plant_with_cvode_agrees_with_rk4():

@@ -139,8 +139,14 @@ def test_track_divergence_exits_1_with_json_and_no_files(cli, tmp_path, args):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--duration", "2", "--delay", "3"], "the delay (3 s) must be shorter than the duration (2 s)"),
-        (["--duration", "2", "--dt", "2"], "dt (2 s) must be smaller than the duration (2 s)"),
+        (
+            ["--duration", "2", "--delay", "3"],
+            "--delay 3 s must be smaller than the simulated time (--duration 2 s)",
+        ),
+        (
+            ["--duration", "2", "--dt", "2"],
+            "--dt 2 s must be smaller than the simulated time (--duration 2 s)",
+        ),
         (["--duration", "2", "--dt", "0"], "--dt must be > 0"),
         (["--duration", "1e7"], "DMEDA_MAX_SAMPLES"),
     ],

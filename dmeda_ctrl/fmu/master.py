@@ -32,7 +32,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from dmeda_ctrl.errors import DivergenceError, FMUInputError, ModelError
+from dmeda_ctrl.errors import FMUInputError, ModelError
+from dmeda_ctrl.models.monitor import divergence_monitor
 from dmeda_ctrl.models.results import SimulationResult, assemble_result
 from dmeda_ctrl.options import require_positive
 
@@ -46,9 +47,7 @@ __all__ = [
     "cosimulate",
     "controller_function",
     "resolve_mapping",
-    "position_error_bound",
-    "check_position_error",
-    "POSITION_ERROR_FACTOR",
+    "check_divergence",
 ]
 
 _STATES = ("x", "y", "theta", "v", "omega")
@@ -213,7 +212,8 @@ def cosimulate(
     Raises
     ------
     DivergenceError
-        On non-finite values or a position error beyond :func:`position_error_bound`.
+        When :func:`check_divergence` rejects the run (non-finite values, a position error or
+        speeds beyond the monitor's bounds, exponential growth).
     """
     duration, step, loop, x0, p = _inputs(duration, step, coupling, loop, reference, config, x0, p)
     names = resolve_mapping(mapping)
@@ -231,9 +231,38 @@ def _closed_loop_result(
     """The system's records as the closed loop's SimulationResult, checked for divergence."""
     states = np.column_stack([res.outputs[f"plant.{names[n]}"] for n in _STATES] + [res.states["ctrl"]])
     taus = np.column_stack([res.outputs["ctrl.tau_r"], res.outputs["ctrl.tau_l"]])
-    result = assemble_result(loop, res.time, states, p, meta, torques=taus)
-    check_position_error(result, loop)
-    return result
+    check_divergence(loop, res.time, states, p)
+    return assemble_result(loop, res.time, states, p, meta, torques=taus)
+
+
+def check_divergence(loop: Any, t: np.ndarray, states: np.ndarray, p: np.ndarray) -> None:
+    """Check a co-simulated run with the toolbox's one divergence monitor.
+
+    The same bounds as every native simulation (position beyond the reference's
+    neighbourhood, speeds, other states, exponential growth); the fixed-step checks are off
+    because the plant is an FMU, not the closed loop's own model.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop whose states are the columns of *states*.
+    t : ndarray (n,)
+        Communication points [s].
+    states : ndarray (n, n_states)
+        The closed loop's states at those points.
+    p : ndarray
+        Parameter vector.
+
+    Raises
+    ------
+    DivergenceError
+        At the first sample the monitor rejects (the message suggests a smaller step).
+    """
+    duration = float(t[-1] - t[0]) if t.size else 0.0
+    mon = divergence_monitor(loop, max(duration, 1e-9), method="fmu", x0=states[0], p=p)
+    mon.start(float(t[0]), states[0])
+    if t.size > 1:
+        mon.check_chunk(t[1:], states[1:])
 
 
 def _run_plant(
@@ -350,58 +379,3 @@ def _meta(
         "fmu_messages": m["blocks"]["plant"].get("messages", []),
         "stopped": res.stopped,
     }
-
-
-#: Position error beyond this many times the reference's extent (at least 1 m) is divergence.
-POSITION_ERROR_FACTOR = 10.0
-
-
-def position_error_bound(result: SimulationResult) -> float:
-    """The largest position error [m] a non-diverged run may show.
-
-    ``POSITION_ERROR_FACTOR`` × max(extent of the reference path, 1 m) + the initial error.
-
-    Parameters
-    ----------
-    result : SimulationResult
-        A closed-loop result.
-
-    Returns
-    -------
-    float
-    """
-    refs = result.refs[:, :2]
-    extent = float(np.max(np.ptp(refs, axis=0))) if refs.shape[0] else 0.0
-    return POSITION_ERROR_FACTOR * max(extent, 1.0) + float(result.position_error[0])
-
-
-def check_position_error(result: SimulationResult, loop: Any = None) -> None:
-    """Raise :class:`DivergenceError` when the run left any plausible neighbourhood of the reference.
-
-    The co-simulation master's one divergence rule beyond non-finite values (which the
-    system raises while stepping).
-
-    Parameters
-    ----------
-    result : SimulationResult
-        A closed-loop result.
-    loop : ClosedLoop, optional
-        Unused; kept for the monitor's signature.
-    """
-    err = result.position_error
-    if not np.all(np.isfinite(err)):
-        i = int(np.argmax(~np.isfinite(err)))
-        raise DivergenceError(
-            f"diverged at t = {result.t[i]:.6g} s: non-finite position", t=float(result.t[i])
-        )
-    bound = position_error_bound(result)
-    bad = np.flatnonzero(err > bound)
-    if bad.size:
-        i = int(bad[0])
-        t = float(result.t[i])
-        raise DivergenceError(
-            f"diverged at t = {t:.6g} s: position error {float(np.max(err)):.3g} m exceeds the bound "
-            f"{bound:.3g} m ({POSITION_ERROR_FACTOR:g} x the reference's extent); try a smaller --step",
-            t=t,
-            reason="position error beyond bound",
-        )
