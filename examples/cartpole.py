@@ -16,7 +16,12 @@ typed in), then
    ``P2 = β1 s + β2 + k2 β1``), and its stability and loop margins (cut at the force) are
    read with :mod:`dmeda_ctrl.analysis.stability`;
 3. a set-point step is simulated with the toolbox's fixed-step RK4 and with
-   ``scipy.integrate.solve_ivp`` (DOP853) on the same CasADi Function.
+   ``scipy.integrate.solve_ivp`` (DOP853) on the same CasADi Function;
+4. the derived plant is exported as an FMI 3.0 Co-Simulation FMU (validated by FMPy) and
+   co-simulated with the ADRC controller as a native block in a
+   :class:`~dmeda_ctrl.fmu.System`: the sampled-data loop (zero-order hold over each
+   communication step h) differs from the continuous loop by O(h), so halving h halves
+   the difference.
 
 Run ``python examples/cartpole.py OUT_DIR``.
 """
@@ -37,12 +42,23 @@ from dmeda_ctrl.analysis import linearise
 from dmeda_ctrl.analysis.frequency import bode_figure, figure_png, pole_map_figure
 from dmeda_ctrl.analysis.linearisation import linearise_function
 from dmeda_ctrl.analysis.stability import stability, stability_margins
+from dmeda_ctrl.fmu import System
+from dmeda_ctrl.fmu.blocks import FMUBlock
+from dmeda_ctrl.fmu.export import export_model
+from dmeda_ctrl.fmu.native import NativeBlock
 from dmeda_ctrl.io import atomic_write_bytes, atomic_write_text, dumps_json
 from dmeda_ctrl.layout import layout
 from dmeda_ctrl.models.adrc import ADRCLoop, adrc_controller
 from dmeda_ctrl.models.lagrange import LagrangianSystem
 
-__all__ = ["main", "cartpole_system", "CARTPOLE_PARAMETERS", "plant_polynomials", "adrc_polynomial"]
+__all__ = [
+    "main",
+    "adrc_block",
+    "cartpole_system",
+    "CARTPOLE_PARAMETERS",
+    "plant_polynomials",
+    "adrc_polynomial",
+]
 
 #: Cart-pole parameters (names, units, defaults).
 CARTPOLE_PARAMETERS = layout(
@@ -195,6 +211,61 @@ def _simulations(loop: ADRCLoop, duration: float, dt: float, step: float) -> dic
     }
 
 
+def adrc_block(loop: ADRCLoop, setpoint: float, name: str = "ctrl") -> NativeBlock:
+    """The ADRC controller alone as a native co-simulation block.
+
+    Parameters
+    ----------
+    loop : ADRCLoop
+        The closed loop the controller is cut out of.
+    setpoint : float
+        Constant set point ``r`` of the controlled output.
+    name : str
+        Instance name.
+
+    Returns
+    -------
+    NativeBlock
+        Inputs: the plant's states (measured); output: the plant input (force); states:
+        the ESO's, advanced by forward Euler over each step (a digital controller).
+    """
+    plant_names = loop.states.group("plant").names
+    eso = loop.states.slice("eso")
+    meas, z = ca.SX.sym("meas", len(plant_names)), ca.SX.sym("z", eso.stop - eso.start)
+    t, p = ca.SX.sym("t"), ca.SX.sym("p", loop.parameters.size)
+    x = ca.vertcat(meas, z)
+    u = np.array(loop.inputs.defaults, dtype=float)
+    u[0] = setpoint
+    force = loop.control(x, ca.DM(u), p)
+    xdot = loop.f(x, ca.DM(u), p)[eso]
+    fun = ca.Function("adrc_block", [z, meas, t, p], [force, xdot])
+    z0 = loop.x0()[eso]
+    return NativeBlock(
+        name, fun, inputs=plant_names, outputs=[loop.control_input], states=[f"z{i + 1}" for i in range(z.numel())],
+        parameters=loop.parameters.names, x0=z0, p0=loop.parameters.defaults, discretization="euler",
+    )  # fmt: skip
+
+
+def _cosimulation(loop: ADRCLoop, model: Any, folder: Path, duration: float, step: float) -> dict[str, Any]:
+    """Plant FMU + native ADRC block vs the continuous loop, at h and h/2."""
+    fmu = export_model(model, folder / "cartpole.fmu", fmi=3, interface="cs", step=1e-4)
+    plant_names = loop.states.group("plant").names
+    native = loop.simulate(duration, 1e-4, u=np.array([step]))
+    ref = native.states[:, : len(plant_names)]
+    out: dict[str, Any] = {"fmu": fmu.path.name, "validation_problems": list(fmu.problems)}
+    for h in (2e-3, 1e-3):
+        conns = [(f"plant.{n}", f"ctrl.{n}") for n in plant_names]
+        conns.append((f"ctrl.{loop.control_input}", f"plant.{loop.control_input}"))
+        with System([FMUBlock("plant", fmu.path), adrc_block(loop, step)], connections=conns) as system:
+            res = system.run(duration, h)
+        got = np.column_stack([res.outputs[f"plant.{n}"] for n in plant_names])
+        stride = int(round(h / 1e-4))
+        diff = float(np.abs(got[:, 0] - ref[::stride, 0][: got.shape[0]]).max())
+        out[f"position_difference_h{h * 1e3:g}ms_m"] = diff
+    out["ratio_h2_h1"] = out["position_difference_h2ms_m"] / out["position_difference_h1ms_m"]
+    return out
+
+
 def main(
     out_dir: str | Path,
     show: bool = False,
@@ -208,7 +279,8 @@ def main(
     Parameters
     ----------
     out_dir : str or Path
-        Output folder (``cartpole.json``, ``cartpole_poles.png``, ``cartpole_bode.png``).
+        Output folder (``cartpole.json``, ``cartpole_poles.png``, ``cartpole_bode.png``,
+        ``cartpole.fmu``).
     show : bool
         Print the summary.
     controller_bandwidth, observer_bandwidth : float
@@ -220,7 +292,7 @@ def main(
     -------
     dict
         Poles (linearised vs closed form, with the largest differences), stability,
-        margins and the simulation cross-check.
+        margins, the simulation cross-check and the co-simulation of the plant FMU.
     """
     model = cartpole_system().derive()
     p0 = model.p0
@@ -265,6 +337,7 @@ def main(
     }
     directory = Path(out_dir)
     directory.mkdir(parents=True, exist_ok=True)
+    out["cosimulation"] = _cosimulation(loop, model, directory, min(duration, 4.0), 0.3)
     poles_fig = pole_map_figure({"ADRC loop": loop_poles, "plant": plant_closed}, title="Cart-pole poles")
     atomic_write_bytes(directory / "cartpole_poles.png", figure_png(poles_fig))
     bode = bode_figure(

@@ -50,5 +50,11 @@ def test_cartpole(tmp_path):
     sim = out["simulation"]
     assert sim["rk4_vs_solve_ivp_max_abs"] < 1e-8
     assert abs(sim["final_position_m"] - sim["step_m"]) < 0.01 * sim["step_m"]
-    for name in ("cartpole.json", "cartpole_poles.png", "cartpole_bode.png"):
+    # the derived plant as an FMU (validated) in a System with the ADRC block: the hold's
+    # O(h) difference to the continuous loop (0.13 mm at 1 ms), first order (ratio 2 ± 10 %)
+    cosim = out["cosimulation"]
+    assert cosim["validation_problems"] == []
+    assert cosim["position_difference_h1ms_m"] < 1e-3 * sim["step_m"] * 2
+    assert 1.8 < cosim["ratio_h2_h1"] < 2.2
+    for name in ("cartpole.json", "cartpole_poles.png", "cartpole_bode.png", "cartpole.fmu"):
         assert (tmp_path / name).is_file()
