@@ -178,20 +178,23 @@ class RobotParameters:
 
 
 #: The plant parameter vector ``p``: names, units, descriptions, paper defaults.
+#: Smallest value declared for strictly positive physical parameters (FMU ``min``).
+POSITIVE_MINIMUM = 1e-9
+
 ROBOT_PARAMETER_LAYOUT = layout(
     "p",
     [
-        ("mass", "kg", "robot mass m", 20.0),
-        ("inertia", "kg.m2", "yaw inertia I_c about the centre of mass", 0.8),
-        ("wheel_radius", "m", "wheel radius r", 0.04),
-        ("track_width", "m", "distance b between the wheels", 0.25),
-        ("friction_x", "N", "Coulomb friction level along x", 2.1),
-        ("friction_y", "N", "Coulomb friction level along y", 1.4),
-        ("friction_theta", "N.m", "Coulomb friction level in yaw", 2.0),
+        ("mass", "kg", "robot mass m", 20.0, POSITIVE_MINIMUM),
+        ("inertia", "kg.m2", "yaw inertia I_c about the centre of mass", 0.8, POSITIVE_MINIMUM),
+        ("wheel_radius", "m", "wheel radius r", 0.04, POSITIVE_MINIMUM),
+        ("track_width", "m", "distance b between the wheels", 0.25, POSITIVE_MINIMUM),
+        ("friction_x", "N", "Coulomb friction level along x", 2.1, 0.0),
+        ("friction_y", "N", "Coulomb friction level along y", 1.4, 0.0),
+        ("friction_theta", "N.m", "Coulomb friction level in yaw", 2.0, 0.0),
         ("disturbance_x", "N", "constant external disturbance along x", 5.0),
         ("disturbance_y", "N", "constant external disturbance along y", 3.3),
         ("disturbance_theta", "N.m", "constant external disturbance torque", 4.5),
-        ("friction_smoothing", "m/s", "velocity scale v_s of the tanh friction law", 0.01),
+        ("friction_smoothing", "m/s", "velocity scale v_s of the tanh friction law", 0.01, POSITIVE_MINIMUM),
         ("com_offset", "m", "centre-of-mass offset d ahead of the axle midpoint", 0.0),
     ],
 )

@@ -24,7 +24,7 @@ import difflib
 import math
 import re
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
@@ -60,12 +60,17 @@ class Signal:
         One line for humans (FMU descriptions, report tables).
     default : float
         Default (start/nominal) value.
+    minimum, maximum : float, optional
+        Physical bounds (inclusive; ``None``: unbounded), declared as ``min``/``max`` in
+        exported FMUs so that FMU tools range-check values; the default must lie within.
     """
 
     name: str
     unit: str = ""
     description: str = ""
     default: float = 0.0
+    minimum: float | None = None
+    maximum: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not NAME_PATTERN.match(self.name):
@@ -74,6 +79,17 @@ class Signal:
         if not math.isfinite(value):
             raise ModelError(f"default of signal {self.name!r} must be finite, got {self.default!r}")
         object.__setattr__(self, "default", value)
+        for bound in ("minimum", "maximum"):
+            b = getattr(self, bound)
+            if b is not None:
+                if not math.isfinite(float(b)):
+                    raise ModelError(f"{bound} of signal {self.name!r} must be finite, got {b!r}")
+                object.__setattr__(self, bound, float(b))
+        lo, hi = self.minimum, self.maximum
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            raise ModelError(
+                f"default {value:g} of signal {self.name!r} lies outside its bounds [{lo}, {hi}]"
+            )
 
 
 def _as_signal(entry: Signal | str | Sequence[Any]) -> Signal:
@@ -179,7 +195,7 @@ class Layout:
         Layout
         """
         vec = self.vector(values) if isinstance(values, Mapping) else self._full(values, "defaults")
-        signals = tuple(Signal(s.name, s.unit, s.description, float(v)) for s, v in zip(self.signals, vec))
+        signals = tuple(replace(s, default=float(v)) for s, v in zip(self.signals, vec))
         return Layout(self.name, signals, self.groups, self.title)
 
     # ----------------------------------------------------------------- look-up

@@ -38,6 +38,7 @@ Example (a pendulum)::
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -416,10 +417,7 @@ class LagrangianSystem:
         )
 
     def _unit_parameters(self) -> Layout:
-        sig = [
-            Signal(s.name, self.units.get(s.name, s.unit), s.description, s.default)
-            for s in self.parameter_layout
-        ]
+        sig = [dataclasses.replace(s, unit=self.units.get(s.name, s.unit)) for s in self.parameter_layout]
         return Layout("p", tuple(sig), title="parameter")
 
     def _evaluator(self, exprs: Sequence[ca.SX]) -> ca.Function:

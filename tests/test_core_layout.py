@@ -113,3 +113,14 @@ def test_lookup_and_vector_errors():
         lay.split(ca.SX.sym("z", 3))
     with pytest.raises(ModelError, match="p must have 2 entries, got 1"):
         lay.as_dict([1.0])
+
+
+def test_signal_bounds_are_checked_and_survive_new_defaults():
+    sig = Signal("mass", "kg", "m", 20.0, minimum=1e-9)
+    lay = layout("p", [sig, ("friction", "N", "", 1.0, 0.0)])
+    assert lay.with_defaults([5.0, 2.0]).signals[0].minimum == 1e-9
+    assert lay.with_defaults([5.0, 2.0]).signals[1].minimum == 0.0
+    with pytest.raises(ModelError, match="default -1 of signal 'friction' lies outside its bounds"):
+        lay.with_defaults([5.0, -1.0])
+    with pytest.raises(ModelError, match="maximum of signal 'x' must be finite"):
+        Signal("x", maximum=float("inf"))

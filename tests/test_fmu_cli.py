@@ -103,7 +103,8 @@ def test_validate_reports_problems_with_exit_1(cli, tmp_path):
             data = zin.read(info.filename)
             if info.filename == "modelDescription.xml":
                 # an undeclared unit (the exported FMU declares every unit it uses)
-                data = data.replace(b'<Real unit="kg" start="20.0"/>', b'<Real unit="lb" start="20.0"/>')
+                assert data.count(b'<Real unit="kg" ') == 1, "the rewrite must hit the mass"
+                data = data.replace(b'<Real unit="kg" ', b'<Real unit="lb" ')
             zout.writestr(info.filename, data)
     proc = cli("fmu", "validate", str(bad), "--json")
     assert proc.returncode == 1
@@ -191,32 +192,32 @@ def test_simulate_interface_and_tolerance(cli):
     assert a["x0"] == pytest.approx(b["x0"], abs=2e-2)  # CS: the FMU's own fixed-step forward Euler
 
 
-def test_simulate_refuses_negative_mass_via_declared_min(cli, tmp_path):
-    """Physical parameters with a declared min are range-checked (here min injected into the plant)."""
+def test_simulate_refuses_values_beyond_a_declared_max(cli, tmp_path):
+    """A declared max (injected into the plant's modelDescription) is range-checked too."""
     bad = _md_rewrite(
         cache.plant_fmu(2),
         tmp_path / "plant.fmu",
-        b'initial="exact"><Real unit="kg" start="20.0"/>',
-        b'initial="exact"><Real unit="kg" start="20.0" min="1e-06"/>',
+        b'<Real unit="kg" min="1e-09" start="20.0"/>',
+        b'<Real unit="kg" min="1e-09" max="50.0" start="20.0"/>',
     )
-    proc = cli("fmu", "simulate", str(bad), "--set", "mass=-20", "--duration", "0.1")
+    proc = cli("fmu", "simulate", str(bad), "--set", "mass=60", "--duration", "0.1")
     assert (
-        proc.returncode == 2
-        and "start value of 'mass': -20 is below the declared minimum 1e-06" in proc.stderr
+        proc.returncode == 2 and "start value of 'mass': 60 is above the declared maximum 50" in proc.stderr
     )
 
 
-def test_exported_plant_declares_min_for_mass(cli):
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_exported_plant_declares_physical_bounds(cli, fmi):
+    """Strictly positive parameters declare a tiny positive min, friction levels min = 0."""
     from dmeda_ctrl.fmu.adapter import describe_variables
+    from dmeda_ctrl.fmu.reader import open_fmu
 
-    with __import__("dmeda_ctrl.fmu.reader", fromlist=["open_fmu"]).open_fmu(cache.plant_fmu(2)) as h:
-        mass = describe_variables(h.model_description)["mass"]
-    if mass.min is None:
-        pytest.skip(
-            "the exporter does not declare min for physical parameters yet (export engineer's change)"
-        )
-    proc = cli("fmu", "simulate", str(cache.plant_fmu(2)), "--set", "mass=-20")
-    assert proc.returncode == 2 and "below the declared minimum" in proc.stderr
+    with open_fmu(cache.plant_fmu(fmi)) as h:
+        variables = describe_variables(h.model_description)
+    assert 0.0 < variables["mass"].min <= 1e-9 and variables["friction_x"].min == 0.0
+    assert variables["disturbance_x"].min is None and variables["com_offset"].min is None
+    proc = cli("fmu", "simulate", str(cache.plant_fmu(fmi)), "--set", "mass=-20")
+    assert proc.returncode == 2 and "start value of 'mass': -20 is below the declared minimum" in proc.stderr
 
 
 def test_cosim_system_file_cli(cli, tmp_path):

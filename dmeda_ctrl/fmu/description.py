@@ -99,6 +99,8 @@ class _Row:
     description: str
     unit: str
     derivative_of: int | None = None
+    minimum: float | None = None
+    maximum: float | None = None
 
 
 def _rows(spec: ModelSpec, interface: str) -> list[_Row]:
@@ -110,7 +112,12 @@ def _rows(spec: ModelSpec, interface: str) -> list[_Row]:
     ) -> None:
         for i, v in enumerate(group):
             start = None if initial == "calculated" else v.start
-            rows.append(_Row(v.name, base + i, causality, variability, initial, start, v.description, v.unit))
+            rows.append(
+                _Row(
+                    v.name, base + i, causality, variability, initial, start, v.description, v.unit,
+                    minimum=v.minimum, maximum=v.maximum,
+                )
+            )  # fmt: skip
 
     add(spec.states, spec.vr_states, "output", "continuous", "exact")
     if interface == "me":
@@ -180,6 +187,8 @@ def _fmi3_variable(row: _Row) -> str:
             variability=row.variability,
             initial=row.initial if row.initial not in (None, "calculated") else None,
             unit=row.unit,
+            min=_fmt(row.minimum) if row.minimum is not None else None,
+            max=_fmt(row.maximum) if row.maximum is not None else None,
             start=_fmt(row.start) if row.start is not None else None,
             derivative=row.derivative_of,
         )
@@ -237,6 +246,8 @@ def _fmi3(spec: ModelSpec, interface: str, token: str, fixed_step: float) -> str
 def _fmi2_variable(row: _Row, index: dict[int, int]) -> str:
     real = _attrs(
         unit=row.unit,
+        min=_fmt(row.minimum) if row.minimum is not None else None,
+        max=_fmt(row.maximum) if row.maximum is not None else None,
         start=_fmt(row.start) if row.start is not None else None,
         derivative=index[row.derivative_of] if row.derivative_of is not None else None,
     )

@@ -180,7 +180,7 @@ def _group(
         unit = units.get(sig.name, sig.unit)
         if not isinstance(unit, str):
             raise FMUInputError(f"units: unit of {sig.name!r} must be a string, got {unit!r}")
-        out.append(FMUVariable(sig.name, value, sig.description, unit))
+        out.append(FMUVariable(sig.name, value, sig.description, unit, sig.minimum, sig.maximum))
     return tuple(out)
 
 

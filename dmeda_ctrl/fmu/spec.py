@@ -48,12 +48,16 @@ class FMUVariable:
         One line for the modelDescription.
     unit : str
         Unit in FMI notation (``""``: none), declared in ``UnitDefinitions``.
+    minimum, maximum : float, optional
+        Declared ``min``/``max`` (inclusive; ``None``: not declared).
     """
 
     name: str
     start: float = 0.0
     description: str = ""
     unit: str = ""
+    minimum: float | None = None
+    maximum: float | None = None
 
 
 def _check_names(spec: ModelSpec) -> None:
@@ -73,6 +77,13 @@ def _check_names(spec: ModelSpec) -> None:
             owner[v.name] = group
             if not math.isfinite(v.start):
                 raise FMUInputError(f"{group}: start value of {v.name!r} is not finite ({v.start!r})")
+            if (v.minimum is not None and v.start < v.minimum) or (
+                v.maximum is not None and v.start > v.maximum
+            ):
+                raise FMUInputError(
+                    f"{group}: start value of {v.name!r} ({v.start:g}) lies outside its declared range "
+                    f"[{v.minimum}, {v.maximum}]"
+                )
             if v.unit:
                 parse_unit(v.unit, f"{group} entry {v.name!r}")
 
