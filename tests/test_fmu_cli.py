@@ -58,7 +58,13 @@ def test_cosim_json_and_compare(cli):
     assert proc.returncode == 0, proc.stderr
     res = json.loads(proc.stdout)
     assert res["native_max_position_difference"] < 1e-9
-    assert res["meta"]["coupling"] == "stage" and res["position_error_max"] >= 0
+    assert res["meta"]["coupling"] == "stage"
+    # the metric is the native run's own (stage coupling = the native RK4 loop to round-off)
+    from dmeda_ctrl.fmu.export import build_closed_loop
+    from dmeda_ctrl.models.simulate import simulate
+
+    native = simulate(build_closed_loop("line"), 2.0, 1e-3, method="rk4")
+    assert res["position_error_max"] == pytest.approx(native.metrics.position_error_max, abs=1e-9)
 
 
 def test_cosim_with_name_mapping(cli):

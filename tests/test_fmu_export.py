@@ -140,7 +140,6 @@ def test_plant_me_runs_with_fmpy_euler(fmi):
 
 def test_plant_cs_matches_rk4_at_same_step_and_cvodes_to_h4():
     """FMI 2.0 CS (RK4 inside): = CasADi RK4 at the same step (1e-9); O(h^4) to cvodes."""
-    import casadi as ca
 
     from dmeda_ctrl.fmu.build import rk4_step_function
     from dmeda_ctrl.fmu.compare import plant_solution, rk4_fixed
@@ -167,7 +166,17 @@ def test_plant_cs_matches_rk4_at_same_step_and_cvodes_to_h4():
     coarse = rk4_fixed(step, x0, 0.0, 2e-3, (t.size - 1) // 2, u, p)
     err_coarse = np.max(np.abs(coarse - exact[::2]))
     assert 8.0 < err_coarse / err_fmu < 24.0
-    assert isinstance(step, ca.Function)
+    # the compiled step is the toolbox's one RK4 (models.integrators) on the spec's rate
+    from dmeda_ctrl.models.integrators import rk4_numeric
+
+    xn = np.array([0.1, -0.2, 0.4, 0.6, -0.3])
+    un = np.array([1.0, -0.5, 0.3, 0.0, 0.2, 0.1, 0.0])
+
+    def rate(tt, xx):
+        return np.asarray(spec.function(tt, xx, un, p)[0], dtype=float).ravel()
+
+    got = np.asarray(step(0.25, xn, un, p, 1e-2), dtype=float).ravel()
+    np.testing.assert_allclose(got, rk4_numeric(rate, 0.25, xn, 1e-2), rtol=1e-12, atol=1e-14)
 
 
 def test_cs_internal_substeps_split_the_communication_step():
