@@ -253,7 +253,7 @@ class DivergenceMonitor:
         best = stable_step(self.dt, self._eig) if self._eig.size else self.dt
         return round_down(0.5 * min(best, self.dt) if best < self.dt else 0.25 * self.dt)
 
-    def fail(self, t: float, reason: str) -> None:
+    def fail(self, t: float, reason: str, numerical: bool = False) -> None:
         """Raise the one-line :class:`~dmeda_ctrl.errors.DivergenceError`.
 
         Parameters
@@ -262,14 +262,24 @@ class DivergenceMonitor:
             Time of the failure [s].
         reason : str
             What was detected.
+        numerical : bool
+            The failure is a fixed-step check's (RK4 stability or step doubling); otherwise,
+            when those checks had passed, the message says the loop itself looks unstable.
         """
+        detail = reason
+        if self.probes and not numerical:
+            detail += (
+                f" although the fixed-step checks passed at {self.probes} point{'s' if self.probes > 1 else ''} "
+                f"(largest dt·ρ(J) = "
+                f"{self.max_dt_rho:.2g}): the loop itself looks unstable at these settings"
+            )
         if self.method == "cvodes":
             hint = "the adaptive solver diverges too: the closed loop is unstable at these settings"
         elif self.method == "fmu":
             hint = "try a smaller communication step (--step)"
         else:
             hint = f"try --dt {self.suggested_dt():g} / --method cvodes"
-        raise DivergenceError(f"diverged at t = {t:.6g} s: {reason}; {hint}", t=float(t), reason=reason)
+        raise DivergenceError(f"diverged at t = {t:.6g} s: {detail}; {hint}", t=float(t), reason=reason)
 
     def summary(self) -> dict[str, Any]:
         """What the monitor checked: probes, largest dt·ρ(J) and step-error estimate, seconds.
@@ -488,6 +498,7 @@ class DivergenceMonitor:
                 t,
                 f"fixed-step RK4 is unstable at dt = {self.dt:g} s: dt·ρ(J) = {self.dt * rho:.3g}, "
                 f"eigenvalue {lam:.4g} 1/s gives |R(dt·λ)| = {amp:.3g} > 1",
+                numerical=True,
             )
         err = (
             float(np.max(np.abs(diff) * (16.0 / 15.0) / self._scale)) if np.isfinite(diff).all() else math.inf
@@ -498,6 +509,7 @@ class DivergenceMonitor:
                 t,
                 f"step-doubling error estimate {err:.3g} per step exceeds {self.options.step_tolerance:g} "
                 f"(dt·ρ(J) = {self.dt * rho:.3g})",
+                numerical=True,
             )
 
 

@@ -178,3 +178,15 @@ def test_monitor_options_are_validated():
         MonitorOptions(growth_factor=0.0)
     with pytest.raises(ValueError, match="max_probes"):
         MonitorOptions(max_probes=0)
+
+
+def test_a_loop_unstable_by_its_delay_is_named_as_such():
+    """The fixed-step checks pass (dt·ρ small): the message says the loop itself diverges."""
+    loop = closed_loop(options=ClosedLoopOptions(delay=0.1))
+    with pytest.raises(DivergenceError, match=LINE) as info:
+        simulate(loop, 1.2, 1e-3)
+    assert "although the fixed-step checks passed" in str(info.value)
+    assert "the loop itself looks unstable" in str(info.value)
+    with pytest.raises(DivergenceError) as info:  # a step problem is not blamed on the loop
+        simulate(closed_loop(), 3.0, 1.0)
+    assert "fixed-step RK4 is unstable" in str(info.value) and "loop itself" not in str(info.value)
