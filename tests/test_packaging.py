@@ -162,6 +162,14 @@ def test_wheel_holds_every_module_and_exactly_the_declared_data(built: dict, pro
     assert not any(ch in "".join(declared) for ch in "*?["), "package data is declared file by file"
     data = {n for n in names if not n.endswith(".py") and ".dist-info/" not in n}
     assert data == declared
+    # every tracked non-Python file inside a package folder is declared (a template or C
+    # source left out of package-data breaks the installed toolbox, not the checkout)
+    tracked_data = {
+        f"{PACKAGE_DIRS[f.split('/')[0]]}/{f.split('/', 1)[1]}"
+        for f in built["files"]
+        if not f.endswith(".py") and f.split("/")[0] in PACKAGE_DIRS
+    }
+    assert tracked_data <= declared, sorted(tracked_data - declared)
     info = [n for n in names if ".dist-info/" in n]
     assert any(n.endswith(".dist-info/licenses/LICENSE") for n in info)
     assert not any(n.startswith(("tests/", "examples/", "docs/")) for n in names)
