@@ -1,7 +1,7 @@
 """Tracking-error models: the closed loop written in robot-frame error coordinates.
 
 In world coordinates the tracking loop is time-varying (the reference moves).  In the
-robot-frame errors e = (e_x, e_y, e_θ) of DESIGN.md §5 it is time-invariant whenever the
+robot-frame errors e = (e_x, e_y, e_θ) (:ref:`model-controllers`) it is time-invariant whenever the
 reference velocities are constant (v_r constant; ω_r = 0 for a straight line, ω_r ≠ 0
 for a circle — then the error frame rotates with the robot): the unicycle error
 dynamics are::

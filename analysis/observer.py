@@ -1,4 +1,4 @@
-"""Observer gain study of the second-order ESO (DESIGN.md §4, §7).
+"""Observer gain study of the second-order ESO (:ref:`model-eso`, :ref:`model-analysis`).
 
 Per velocity channel the linear ESO (``fal`` with α = 1) is::
 
@@ -14,9 +14,10 @@ Its estimation error obeys s² + β1 s + β2 = 0, and with Δ(s) = s² + β1 s +
 The ``fal`` ESO (α < 1) is studied through its linear-zone gain β2·δ^(α−1) (|e| ≤ δ)
 here, and by simulation in :mod:`dmeda_ctrl.analysis.observer_sim`.
 
-The time-domain square-wave check (DESIGN.md §8, Fig. 10) is computed exactly for the
-linear error dynamics (:func:`square_wave_error_linear`): the estimation error
-e2 = z2 − x_t jumps by −H at an edge of height H and then decays with the observer poles.
+The time-domain square-wave check (the Fig. 10 test, :ref:`model-experiments`) is computed
+exactly for the linear error dynamics (:func:`square_wave_error_linear`): the estimation
+error e2 = z2 − x_t jumps by −H at an edge of height H and then decays with the observer
+poles.
 
 ESOs of any order (:func:`dmeda_ctrl.models.eso.design_eso`, order n = relative degree
 ρ + 1) are analysed the same way: ``Δ(s) = s^n + β1 s^(n−1) + … + βn``, disturbance
@@ -218,7 +219,7 @@ def analyse_observer(
         Also check the forward-Euler discretisation ``z⁺ = z + T ż`` (unstable if T is
         too large for the fast pole: |1 + T λ| ≥ 1).
     square_wave : SquareWaveSpec, optional
-        Square-wave test (default: DESIGN.md §8).
+        Square-wave test (default: ``SquareWaveSpec()``, the Fig. 10 test).
 
     Returns
     -------

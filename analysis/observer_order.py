@@ -60,7 +60,7 @@ class ObserverAnalysis:
     noise_gain_h2 : float
         ‖β2 s/Δ‖₂ = β2/√(2β1): RMS of z2 per unit-intensity white velocity noise.
     square_wave : SquareWaveError
-        Exact linear square-wave estimation error (DESIGN.md §8).
+        Exact linear square-wave estimation error (the Fig. 10 test).
     sample_time : float or None
         Sample time of the discrete check (forward Euler), if requested.
     discrete_pole_radius : float or None
@@ -163,7 +163,7 @@ def analyse_design(
     sample_time : float, optional
         Also check the forward-Euler discretisation.
     square_wave : SquareWaveSpec, optional
-        Square-wave test (default: DESIGN.md §8).
+        Square-wave test (default: ``SquareWaveSpec()``, the Fig. 10 test).
 
     Returns
     -------

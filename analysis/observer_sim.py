@@ -1,8 +1,9 @@
 """Time-domain side of the observer study: the square-wave test on the nonlinear closed loop.
 
-DESIGN.md §8 / Fig. 10: straight-line tracking with the paper's constant disturbance plus
-an added ±10 m/s² square wave (period 100 s) on the v channel, 300 s; the error is
-|z2 − x_t| on the v channel, its maximum taken outside a 2 s window after each edge.
+The Fig. 10 test (:ref:`model-experiments`): straight-line tracking with the paper's
+constant disturbance plus an added ±10 m/s² square wave (period 100 s) on the v channel,
+300 s; the error is |z2 − x_t| on the v channel, its maximum taken outside a 2 s window
+after each edge.
 This runs the toolbox's closed loop (:mod:`dmeda_ctrl.models.closed_loop`) with the
 linear or the ``fal`` ESO, so it covers what the linear study cannot: friction, the
 coupling through the heading, and the ``fal`` nonlinearity.

@@ -1,4 +1,4 @@
-"""The square-wave disturbance test of the observer study (DESIGN.md §8, Fig. 10).
+"""The square-wave disturbance test of the observer study (Fig. 10, :ref:`model-experiments`).
 
 A square-wave total disturbance (edges of height H every half period) is the hardest
 test of an ESO's estimation speed: at an edge the estimation error of the extended state
@@ -27,7 +27,7 @@ __all__ = ["SquareWaveSpec", "SquareWaveError", "square_wave_error_linear", "squ
 
 @dataclass(frozen=True)
 class SquareWaveSpec:
-    """The square-wave disturbance test of DESIGN.md §8 (Fig. 10).
+    """The square-wave disturbance test of Fig. 10 (:ref:`model-experiments`).
 
     Attributes
     ----------
@@ -170,7 +170,7 @@ def square_wave_error_linear(
     beta1, beta2 : float
         Observer gains.
     spec : SquareWaveSpec, optional
-        The test (default: DESIGN.md §8).
+        The test (default: ``SquareWaveSpec()``, the Fig. 10 test).
 
     Returns
     -------
@@ -210,7 +210,7 @@ def square_wave_error_eso(beta: Sequence[float], spec: SquareWaveSpec | None = N
     beta : sequence of float
         Gains ``(β_1, …, β_n)``.
     spec : SquareWaveSpec, optional
-        The test (default: DESIGN.md §8).
+        The test (default: ``SquareWaveSpec()``, the Fig. 10 test).
 
     Returns
     -------

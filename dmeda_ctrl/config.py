@@ -15,9 +15,10 @@ from / written to TOML::
     beta1 = 40.0
     beta2 = 400.0
 
-Defaults follow DESIGN.md §3-§5 (the paper's §4.2 values); the ESO default is the
-toolbox's recommended bandwidth-parameterised choice, the paper's gains are
-:meth:`ESOGains.paper`.
+Defaults are the paper's §4.2 values (robot, kinematic and dynamic gains; see
+:ref:`model-robot` and :ref:`model-controllers`); the ESO default is the toolbox's
+recommended bandwidth-parameterised choice, the paper's gains are :meth:`ESOGains.paper`
+(why they differ: :ref:`model-eso`).
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ RECOMMENDED_ESO_BANDWIDTH = 40.0
 
 @dataclass(frozen=True)
 class RobotParameters:
-    """Physical parameters of the differential-drive robot (DESIGN.md §3).
+    """Physical parameters of the differential-drive robot (:ref:`model-robot`).
 
     Parameters
     ----------
@@ -203,7 +204,7 @@ RobotParameters.PARAMETER_NAMES = ROBOT_PARAMETER_LAYOUT.names
 
 @dataclass(frozen=True)
 class KinematicGains:
-    """Gains of the Kanayama kinematic controller (DESIGN.md §5).
+    """Gains of the Kanayama kinematic controller (:ref:`model-controllers`).
 
     Parameters
     ----------
@@ -238,7 +239,7 @@ class DynamicGains:
 
 @dataclass(frozen=True)
 class ESOGains:
-    """Gains of the second-order ESO on each velocity channel (DESIGN.md §4).
+    """Gains of the second-order ESO on each velocity channel (:ref:`model-eso`).
 
     Parameters
     ----------

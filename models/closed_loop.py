@@ -9,7 +9,7 @@ State ``x`` (see :attr:`ClosedLoop.state_names`)::
 
 Parameters ``p`` (see :attr:`ClosedLoop.parameter_names`)::
 
-    p = (mass, ..., friction_smoothing,         plant (11, RobotParameters order)
+    p = (mass, ..., com_offset,                 plant (12, RobotParameters order)
          kx, ky, ktheta,                        kinematic gains
          eso_beta1, eso_beta2,                  ESO gains (both channels)
          <controller parameters>)               e.g. kv, komega for DME-DA
@@ -516,7 +516,7 @@ def closed_loop(
     disturbance_spec : DisturbanceSpec, DisturbanceProfile or str, optional
         Default ``"constant"`` (the paper's ε_d); a bare profile is added on top of ε_d.
     velocity_controller : VelocityControllerModel or str, optional
-        Default DME-DA (:func:`~.dynamic.dme_da_controller`); a name is looked up in
+        Default DME-DA (:func:`~.dme_da.dme_da_controller`); a name is looked up in
         :data:`~.velocity.VELOCITY_CONTROLLERS`.
     options : ClosedLoopOptions, optional
 

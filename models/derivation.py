@@ -1,4 +1,4 @@
-"""Symbolic Lagrange derivation of the differential-drive robot (DESIGN.md §3).
+"""Symbolic Lagrange derivation of the differential-drive robot (:ref:`model-robot`).
 
 Everything here is *derived* with CasADi SX by the general
 :class:`~dmeda_ctrl.models.lagrange.LagrangianSystem` from the kinetic energy, the wheel
@@ -10,14 +10,14 @@ Geometry and coordinates
 The body axis points forward; the wheel axle midpoint is ``P_0``; the centre of mass
 ``P_c`` lies ``d = com_offset`` ahead of ``P_0`` on the body axis. The generalised
 coordinates ``q = (x, y, θ)`` locate a reference point ``P`` at distance ``a`` ahead of
-``P_0`` (``a = reference_offset``, by default ``a = d``: the centre of mass).
+``P_0`` (``a = reference_offset``).
 
 The default ``a = 0`` puts q at the axle midpoint, the point the plant
 (:mod:`dmeda_ctrl.models.plant`) uses for every d: then ``A = [−sin θ, cos θ, 0]``,
 ``S = [[cos θ, 0], [sin θ, 0], [0, 1]]``, ``M`` is not diagonal for d ≠ 0 and ``V_m ≠ 0``.
 ``reference_offset=None`` (a = d) puts q at the centre of mass: only then are the
 constraint row ``A(q) = [−sin θ, cos θ, −d]`` and
-``S(q) = [[cos θ, −d sin θ], [sin θ, d cos θ], [0, 1]]`` of the paper's §3 consistent (the
+``S(q) = [[cos θ, −d sin θ], [sin θ, d cos θ], [0, 1]]`` the paper prints consistent (the
 no-slip condition holds at the axle midpoint, and a point ``a`` ahead of it has the lateral
 velocity ``a θ̇``). The reduced M̄, V̄_m, B̄ are the same for both points; F̄ and ε̄ differ,
 because friction and ε are generalised forces on whichever point q denotes.
@@ -48,7 +48,7 @@ Which inertia is which
 ----------------------
 The ``inertia`` entry of ``p`` is **I_c, the yaw inertia about the centre of mass**.
 The reduced model's yaw inertia is ``M̄[1,1] = I_c + m d²`` (about the axle midpoint),
-and ``V̄_m = m d ω [[0, −1], [1, 0]]``. For d = 0 both inertias are the ``I`` of §3 and
+and ``V̄_m = m d ω [[0, −1], [1, 0]]``. For d = 0 both inertias are the paper's ``I`` and
 the reduced model is exactly the plant of :mod:`dmeda_ctrl.models.plant`.
 """
 

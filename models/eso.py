@@ -1,4 +1,4 @@
-"""Extended State Observer (ESO) on the two velocity channels (DESIGN.md §4, paper Eq. 9-11).
+"""Extended State Observer (ESO) on the two velocity channels (paper Eq. 9-11, :ref:`model-eso`).
 
 Each velocity channel ``i ∈ {v, ω}`` is modelled as ``v̇_i = x_t,i + u_i`` with the known
 control acceleration ``u = M̄⁻¹ B̄ τ`` and the unknown lumped disturbance ``x_t``.  The

@@ -1,4 +1,4 @@
-"""Reduced dynamics of the differential-drive robot as a named CasADi Function (DESIGN.md §3).
+"""Reduced dynamics of the differential-drive robot as a named CasADi Function (:ref:`model-robot`).
 
 States ``x = (x, y, theta, v, omega)``, inputs ``u = (tau_r, tau_l)`` [N·m], parameters
 ``p`` in the order of :data:`PARAMETER_NAMES` (``RobotParameters.as_vector()``), and
@@ -25,7 +25,7 @@ Equations (the Lagrange-reduced model ``M̄ V̇ + V̄_m V + F̄ + ε̄ = B̄ τ`
 
 ``inertia`` is I_c, the yaw inertia about the centre of mass. For ``d = 0`` every extra
 term is an exact floating-point zero (``I_c + m·0·0 = I_c``, ``x + 0 = x``): the
-Function returns bit-for-bit the d = 0 closed form of §3.
+Function returns bit-for-bit the d = 0 closed form ``M̄ V̇ + Sᵀ(F + ε_d) = B̄ τ``.
 """
 
 from __future__ import annotations
@@ -128,7 +128,7 @@ def reduced_yaw_inertia(p: Any) -> Any:
 
 
 def lumped_disturbance(x: Any, p: Any, w: Any) -> Any:
-    """Total disturbance x_t = −M̄⁻¹ (V̄_m V + Sᵀ(F + ε)) + a on the (v, ω) channels (§4).
+    """Total disturbance x_t = −M̄⁻¹ (V̄_m V + Sᵀ(F + ε)) + a on the (v, ω) channels (:ref:`model-eso`).
 
     Parameters
     ----------

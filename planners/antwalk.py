@@ -12,11 +12,14 @@ Model
   dead end (no unvisited neighbour) the ant steps back along its own path, keeping the
   dead end tabu.  The walk is therefore a randomised depth-first search: it terminates,
   returns a simple path (no loops), and fails only if the goal is unreachable.
-  (DESIGN.md §10: without dead-end handling all ants fail on 25 % random grids.)
-* **Heuristics η** (DESIGN.md §6, §10), see :func:`heuristic_log_eta`:
-  ``local`` η = 1/d_ij (the paper's); ``goal`` η = 1/(d_ij + h_j) with the octile
-  distance h; ``field`` η = 1/(d_ij + h_j − h_i + ε) with the exact cost-to-go h from one
-  backward Dijkstra — the *detour* of the step, 0 on optimal steps.
+  (Without dead-end handling, a no-revisit walk fails for practically every ant on 25 %
+  random grids.)
+* **Heuristics η** (:data:`~dmeda_ctrl.planners.base.HEURISTICS`, :ref:`model-planners`),
+  see :func:`heuristic_log_eta`: ``detour`` (the default) η = 1/(max(d_ij + h_j − h_i, 0)
+  + ε) with the octile distance h to the goal — the detour of the step, 0 on steps that do
+  not lose ground; ``goal`` η = 1/(d_ij + h_j); ``local`` η = 1/d_ij (the paper's); the
+  oracle ``cost-to-go`` (alias ``field``) is ``detour`` with the exact cost-to-go h from
+  one backward Dijkstra.
 * **Determinism**: the Python layer draws one 32-bit seed per kernel call from the run's
   ``numpy.random.Generator``; the kernel seeds numba's own generator with it, so a seed
   gives the same walks on every run (single-threaded kernels).

@@ -1,4 +1,4 @@
-"""DE-MMACO: Differential Evolution over MMAS parameter vectors on one shared pheromone (DESIGN.md §6).
+"""DE-MMACO: Differential Evolution over MMAS parameter vectors on one shared pheromone.
 
 A population of ``population`` vectors θ = (α, β, ρ, q0) lives inside the box
 :attr:`DEMMACOOptions.bounds`.  Every vector is evaluated by a short MMAS episode
@@ -16,7 +16,7 @@ paper: explore first, exploit late): F_g = F_max − (F_max − F_min) g/G,
 CR_g = CR_min + (CR_max − CR_min) g/G.  All random numbers come from the run's Generator,
 so a seed fixes the result.
 
-Information and budget: the default heuristic is ``goal`` (the goal's position only) with
+Information and budget: the default heuristic is ``detour`` (the goal's position only) with
 the bounded-window local search of :mod:`~dmeda_ctrl.planners.localsearch` on the best
 ant of every MMAS iteration; ``termination.max_evaluations`` counts ant walks (initial
 population included) and is met exactly.  When no ``max_iterations`` is given, G for the
@@ -62,7 +62,7 @@ class DEMMACOOptions:
     cr_min, cr_max : float
         Crossover probability at the first and last generation.
     q, tau_ratio, deposit, heuristic, epsilon, local_search, ls_window, ls_radius, ls_passes, ls_ants
-        As in :class:`~dmeda_ctrl.planners.mmas.MMASOptions` (default heuristic ``goal``,
+        As in :class:`~dmeda_ctrl.planners.mmas.MMASOptions` (default heuristic ``detour``,
         local search ``window``).
     """
 

@@ -1,6 +1,6 @@
 """Occupancy grids: 2D 8-connected and 3D 26-connected maps with precomputed neighbour tables.
 
-Conventions (DESIGN.md §6, the Moving AI convention):
+Conventions (the Moving AI convention; :ref:`model-planners`):
 
 * unit cells; the cost of a step is its Euclidean length (1, √2, √3);
 * **no corner cutting**: a diagonal step needs every orthogonal cell it passes to be free,

@@ -1,6 +1,6 @@
 """Reading and writing grid maps and Moving AI scenario files.
 
-Formats (DESIGN.md §9):
+Formats (those ``dmeda plan`` reads):
 
 * Moving AI ``.map``: ``type octile`` / ``height H`` / ``width W`` / ``map`` then H rows of
   W characters; passable ``.`` ``G`` ``S``, blocked ``@`` ``O`` ``T`` ``W``.

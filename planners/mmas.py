@@ -1,4 +1,4 @@
-"""MAX–MIN Ant System (Stützle & Hoos 2000) on grid maps — the paper's Eq. 1–5 as corrected in DESIGN.md §6.
+"""MAX–MIN Ant System (Stützle & Hoos 2000) on grid maps — the paper's Eq. 1–5, corrected (:ref:`model-planners`).
 
 Per iteration: ``n_ants`` walks (:mod:`~dmeda_ctrl.planners.antwalk`), then
 
@@ -65,8 +65,9 @@ class MMASOptions:
     reinit_after : int
         Iterations without improvement before τ is reset to τ_max.
     heuristic : str
-        ``goal`` (default, octile distance to the goal), ``local`` (paper) or the oracle
-        ``cost-to-go`` (alias ``field``; guided by an exact whole-map search).
+        ``detour`` (default, the octile detour of the step), ``goal`` (octile distance to
+        the goal), ``local`` (paper) or the oracle ``cost-to-go`` (alias ``field``; guided
+        by an exact whole-map search); see :data:`~dmeda_ctrl.planners.base.HEURISTICS`.
     epsilon : float
         ε of the ``detour`` and oracle heuristics (η = 1/(detour + ε)); 0.5 by default.
     local_search : str

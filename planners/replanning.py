@@ -1,4 +1,4 @@
-"""Dynamic replanning among moving obstacles (DESIGN.md §6, Table 2 "replanning success").
+"""Dynamic replanning among moving obstacles (Table 2 "replanning success", :ref:`model-planners`).
 
 Simulation, one time step at a time (all randomness from one seeded Generator):
 

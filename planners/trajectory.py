@@ -1,6 +1,6 @@
 """From a grid path to a time-parameterised reference for the tracking controllers.
 
-Steps (DESIGN.md §6):
+Steps (:ref:`model-planners`):
 
 1. **Waypoints**: the line-of-sight shortcut of the cell path, scaled to metres; cell
    (x, y) has its centre at ``(x·cell_size, y·cell_size) + origin``.

@@ -1,4 +1,4 @@
-"""FMU export: variables and defaults (DESIGN §9), validation, FMPy vs native CasADi."""
+"""FMU export: variable names and the paper's defaults, validation, FMPy vs native CasADi."""
 
 from __future__ import annotations
 

@@ -22,7 +22,7 @@ from dmeda_ctrl.models.velocity import (
     velocity_controller_model,
 )
 
-# ---------------------------------------------------------------- plant vs plain NumPy (§3)
+# ---------------------------------------------------------------- plant vs plain NumPy (d = 0 closed form)
 
 
 def _tau(t):
@@ -34,7 +34,7 @@ def _w(t):
 
 
 def _numpy_plant(t, s, prm: RobotParameters):
-    """DESIGN §3 closed form written out in NumPy, independently of models/plant.py."""
+    """The d = 0 closed form (docs/model.rst, "Robot model") in NumPy, independently of models/plant.py."""
     x, y, th, v, w = s
     tr, tl = _tau(t)
     fx, fy, fth, av, aw = _w(t)

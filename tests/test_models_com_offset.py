@@ -1,4 +1,4 @@
-"""com_offset is a plant parameter wired through the closed loop (issue 10 §4): the loop's
+"""com_offset, the 12th plant parameter, is wired through the closed loop: the loop's
 parameter vector carries it, the plant, the ESO's known input and the controllers' nominal
 M̄ use it, and the error models stay consistent for d ≠ 0."""
 

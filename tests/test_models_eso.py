@@ -49,7 +49,7 @@ def test_linear_eso_error_poles_are_roots_of_characteristic_polynomial():
         np.testing.assert_allclose(eig, expected, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(np.sort_complex(model.poles()), np.sort_complex(roots), rtol=1e-12)
     paper = np.sort(eso_error_poles(160.0, 110.0).real)
-    np.testing.assert_allclose(paper, [-159.3, -0.69], atol=0.01)  # DESIGN §4
+    np.testing.assert_allclose(paper, [-159.3, -0.69], atol=0.01)  # the paper's gains: s² + 160 s + 110
 
 
 def _eso_tracking(gains, d, duration):

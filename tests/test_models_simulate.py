@@ -38,7 +38,7 @@ def _square(gains):
 
 
 def test_square_wave_estimation_paper_vs_tuned(record_property, capsys):
-    """DESIGN §8 Fig. 10: ±10 m/s², period 100 s, 300 s; error outside 2 s after each edge."""
+    """The Fig. 10 test: ±10 m/s², period 100 s, 300 s; error outside 2 s after each edge."""
     paper = _square(ESOGains.paper())
     tuned = _square(ESOGains.from_bandwidth(RECOMMENDED_ESO_BANDWIDTH))
     record_property("square_paper_max", paper.disturbance_estimate_error_max)

@@ -423,7 +423,8 @@ def _table2_rows(groups: dict[str, list]) -> tuple[list[dict], list[dict]]:
 
 
 # --------------------------------------------------------------------------- planning suite
-#: Targets of the default DE-MMACO (issue 13): (suite prefix, metric, bound).
+#: Performance targets of the default DE-MMACO, reported as met or missed in the planning
+#: suite's notes: (suite prefix, metric, bound).
 TARGETS = (
     ("random 50x50", "mean_length_ratio", 1.02),
     ("random 50x50", "max_length_ratio", 1.05),

@@ -16,7 +16,7 @@ Tuning cost (documented scenario, :class:`TuningScenario`)
     the cost is the sum of both runs.  A run that diverges costs :data:`DIVERGED_COST`.
     Fairness constraint: the baselines get the same velocity-loop bandwidth budget as
     DME-DA (K_f = 100 s⁻¹): gains whose high-frequency loop gain
-    (:func:`~.baselines.high_frequency_gain`) exceeds ``max_loop_gain`` = 100 s⁻¹ in either
+    (:func:`~dmeda_ctrl.models.baselines.high_frequency_gain`) exceeds ``max_loop_gain`` = 100 s⁻¹ in either
     channel are infeasible (cost :data:`CONSTRAINT_COST` × (1 + relative excess)).  Without
     it ITAE drives every gain to its upper bound.
 

@@ -1,4 +1,4 @@
-"""``dmeda analyse``: linear analysis from the command line (DESIGN.md §9).
+"""``dmeda analyse``: linear analysis from the command line (:ref:`model-analysis`).
 
 Sub-commands::
 

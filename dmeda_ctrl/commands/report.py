@@ -1,4 +1,4 @@
-"""``dmeda report --out DIR``: the self-contained HTML analysis report (DESIGN.md §7, §9)."""
+"""``dmeda report --out DIR``: the self-contained HTML analysis report (:ref:`model-analysis`)."""
 
 from __future__ import annotations
 

@@ -53,8 +53,8 @@ def plant_solution(
 
     A repeated time stamp in the table is a jump (FMPy's convention for input events).
 
-    Note
-    ----
+    Notes
+    -----
     ``fmpy.simulate_fmu`` (0.3.32) applies an input table to a Model Exchange FMU only at
     communication points and input events (its CVode right-hand side does not re-apply
     it), so its result matches this solution tightly for *piecewise-constant* tables

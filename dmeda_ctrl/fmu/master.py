@@ -12,7 +12,7 @@ Coupling
     outputs, evaluates the controller, holds the torques over [t_k, t_k + h] and advances
     the plant — by ``doStep`` (CS) or by the master's ME solver (RK4 sub-steps or CVODE,
     events handled). The controller states (ESO) advance by forward Euler with the same h
-    (the sampled-data controller; see :func:`~.blocks.controller_block`). Difference to the
+    (the sampled-data controller; see :func:`~.native.controller_block`). Difference to the
     continuous closed loop: O(h).
 ``"stage"`` (Model Exchange only)
     Monolithic RK4 over (FMU states, controller states) with the controller evaluated at
@@ -168,7 +168,7 @@ def cosimulate(
     """Co-simulate the DME-DA controller (a native block) with a plant FMU.
 
     Built on :class:`~dmeda_ctrl.fmu.system.System`: the plant FMU, the controller cut out
-    of the closed loop (:func:`~dmeda_ctrl.fmu.blocks.controller_block`) and, for a
+    of the closed loop (:func:`~dmeda_ctrl.fmu.native.controller_block`) and, for a
     time-varying disturbance, a signal block feeding the FMU's ``force_*``/``accel_*``
     inputs, tabulated once over the time grid.
 

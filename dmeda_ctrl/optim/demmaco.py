@@ -1,10 +1,10 @@
 """Continuous DE-MMACO: rotation-invariant ACO_R archive sampling with MMAS bounds, hybridised with DE.
 
 The paper (Table 1, Fig. 7) applies DE-MMACO to continuous test functions without giving
-the continuous algorithm; DESIGN.md §6 fixes its ingredients — ACO_R-style archive
-sampling (Socha & Dorigo 2008), MMAS-style bounds (Stützle & Hoos 2000), DE mutation and
-binomial crossover with P_cr, factor coefficients adapting with the iteration count
-(paper Fig. 3).  This module implements them as follows.
+the continuous algorithm.  The toolbox builds it (:ref:`model-optimisation`) from
+ACO_R-style archive sampling (Socha & Dorigo 2008), MMAS-style bounds (Stützle & Hoos
+2000), DE mutation and binomial crossover with P_cr, and factor coefficients adapting with
+the iteration count (paper Fig. 3), as follows.
 
 Pheromone = a Gaussian model learned from the ants
     ACO_R samples each ant around a guide drawn from the ranked solution archive with

@@ -5,11 +5,11 @@ objective is vectorised over a population: ``objective(X, rng) -> f`` with ``X``
 ``(N, D)`` and ``f`` of shape ``(N,)``.  Noisy problems draw their noise from the
 :class:`numpy.random.Generator` passed in, so one seed fixes a whole run.
 
-The four functions of the paper (DESIGN.md §6) are implemented in their classical,
-*unshifted* forms:
+The four functions of the paper are implemented in their classical, *unshifted* forms
+(:ref:`model-optimisation`):
 
 * ``schwefel12``  f = Σ_i (Σ_{j≤i} x_j)², x ∈ [−100, 100]^D (every one of the D terms —
-  opfunu 1.0.4 drops the last one, DESIGN.md §10);
+  opfunu 1.0.4 drops the last one);
 * ``quartic``     f = Σ_i i·x_i⁴ + U[0, 1), x ∈ [−1.28, 1.28]^D (i counts from 1);
 * ``bent_cigar``  f = x_1² + 10⁶ Σ_{i≥2} x_i², x ∈ [−100, 100]^D;
 * ``discus``      f = 10⁶ x_1² + Σ_{i≥2} x_i², x ∈ [−100, 100]^D.
