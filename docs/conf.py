@@ -42,6 +42,13 @@ html_show_sourcelink = False
 autodoc_member_order = "bysource"
 autodoc_default_options = {"members": True, "show-inheritance": True}
 autodoc_typehints = "signature"
+#: Names some modules import only under ``TYPE_CHECKING`` (import cycles): without an alias
+#: their annotations stay bare strings, which Sphinx resolves by a fuzzy search that finds
+#: every re-export (``SimulationResult`` is also re-exported by ``models.simulate``).
+autodoc_type_aliases = {
+    "ClosedLoop": "dmeda_ctrl.models.closed_loop.ClosedLoop",
+    "SimulationResult": "dmeda_ctrl.models.results.SimulationResult",
+}
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
@@ -212,42 +219,11 @@ def _absolute_refs(lines: list[str], module: str) -> None:
         lines[i] = _RELATIVE_REF.sub(absolute, line)
 
 
-#: The design notes outside the repository are not cited in the documentation; docstrings
-#: that still name them get the citation dropped here (``.ci/docs`` fails on any left over).
-_SECTIONS = r"(?:§\s*\d+(?:\s*[-/,]\s*§?\s*\d+)*|section\s+\d+)"
-_NOTES = rf"DESIGN(?:\.md)?\s*{_SECTIONS}"
-_CITATIONS = [
-    (re.compile(rf"\s*\((?:[\w ]+, )?{_NOTES}\)"), ""),  # "(DESIGN.md §3)"
-    (re.compile(rf"(?<=\(){_NOTES}\s*[,;]\s*"), ""),  # "(DESIGN.md §5, paper Eq. 12)"
-    (re.compile(rf"\s*[,;]\s*{_NOTES}(?=\))"), ""),  # "(paper, DESIGN §4)"
-    (re.compile(rf"(?:(?:as corrected in|of|in|default:|follow)\s+)?{_NOTES}\s*(?:/\s*)?"), ""),
-]
-
-
-_TIDY = [
-    (re.compile(r"\s*\(\s*\)"), ""),
-    (re.compile(r"\(:\s*"), "("),
-    (re.compile(r"(?<=\S) +([.,;])"), r"\1"),
-]
-
-
-def _drop_citations(lines: list[str]) -> None:
-    text = "\n".join(lines)
-    if "DESIGN" not in text:
-        return
-    text = re.sub(r"\s*\(DESIGN\b[^)]*\)", "", text)  # "(DESIGN calls q ...)" over lines
-    for pattern, repl in _CITATIONS + _TIDY:
-        text = pattern.sub(repl, text)
-    lines[:] = text.split("\n")
-
-
 def process_docstring(app: Any, what: str, name: str, obj: Any, options: Any, lines: list[str]) -> None:
-    """Escape ``|`` outside grid tables, make relative cross-references absolute, drop
-    citations of documents outside the repository."""
+    """Escape ``|`` outside grid tables, make relative cross-references absolute."""
     module = getattr(obj, "__module__", None) if what != "module" else name
     if not isinstance(module, str):
         module = name.rsplit(".", 1)[0]
-    _drop_citations(lines)
     _escape_pipes(lines)
     _absolute_refs(lines, module)
 

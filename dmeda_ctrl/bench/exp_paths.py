@@ -391,7 +391,7 @@ def _table2_rows(groups: dict[str, list]) -> tuple[list[dict], list[dict]]:
             for p in labels
         }
         paper: Any = pv.TABLE2[key]["values"]
-        paper_txt = " / ".join(
+        paper_text = " / ".join(
             f"{pv.TABLE2_COLUMNS[c]} {v[0]:g} ± {v[1]:g}{'*' if v[2] else ''}" for c, v in paper.items()
         )
         for p in labels:
@@ -416,7 +416,7 @@ def _table2_rows(groups: dict[str, list]) -> tuple[list[dict], list[dict]]:
                 "std": s,
                 "n": cnt,
                 "p_vs_dmeda": wilcoxon_p(vals[p], vals[de]) if de and de != p else None,
-                "paper": paper_txt if p.startswith("de-mmaco") else "",
+                "paper": paper_text if p.startswith("de-mmaco") else "",
             }
             (timing if key in ("planning_time", "planning_memory") else rows).append(row)
     return rows, timing
