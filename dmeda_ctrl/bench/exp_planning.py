@@ -144,7 +144,7 @@ def fig7(ctx: BenchContext) -> ExperimentResult:
     )
     res.notes.append(
         "Paper: at iteration 50 PSO-RRT 0.04 and IACO 0.12 on Bent Cigar (we map PSO-RRT -> pso, "
-        "IACO -> acor for the continuous problems, as planners.continuous.paper_values does)."
+        "IACO -> acor for the continuous problems, as bench.paper_values.TABLE1_ALGORITHM_MAP does)."
     )
     bc = data["curves"].get("bent_cigar", {})
     for a, paper in pv.FIG7["bent_cigar"]["at_iteration_50"].items():
