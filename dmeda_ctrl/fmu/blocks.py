@@ -3,9 +3,11 @@
 - :class:`FMUBlock`: one FMU instance (FMI 2.0 / 3.0, ME or CS, scalar and array variables).
 - :class:`~dmeda_ctrl.fmu.native.NativeBlock` (:mod:`.native`): a CasADi block ``f(x, u, t, p) -> (y, ẋ)`` — e.g. the toolbox's
   DME-DA controller cut out of a closed loop (:func:`~.native.controller_block`). Over a
-  communication step its inputs are held and its states advance by one RK4 step (the
-  toolbox's one RK4, built symbolically once into a fused ``step`` Function that also
-  returns the outputs, so a communication step costs one CasADi call).
+  communication step its inputs are held and its states advance by one step of its
+  ``discretization``: RK4 (the toolbox's one RK4) by default, forward Euler for the DME-DA
+  controller block (the sampled-data controller a digital implementation runs); either is
+  built symbolically once into a fused ``step`` Function that also returns the outputs, so
+  a communication step costs one CasADi call.
 - :class:`~dmeda_ctrl.fmu.native.SignalBlock` (:mod:`.native`): outputs that are functions of time only (a disturbance profile),
   evaluated once over the whole time grid before the first step.
 
