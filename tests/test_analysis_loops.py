@@ -106,7 +106,11 @@ def _clockwise_encirclements(L, rho: float = 5e-4, big: float = 1e6) -> int:
     theta = np.linspace(-np.pi / 2, np.pi / 2, 4001)
     s = np.concatenate([-1j * w[::-1], rho * np.exp(1j * theta), 1j * w])
     eye = np.eye(A.shape[0])
-    F = np.array([1.0 + (C @ np.linalg.solve(si * eye - A, B) + D)[0, 0] for si in s])
+    F = np.empty(s.size, dtype=complex)
+    for k in range(0, s.size, 4096):  # batched solves of (sI - A) X = B
+        part = s[k : k + 4096]
+        X = np.linalg.solve(part[:, None, None] * eye - A, np.broadcast_to(B, (part.size, *B.shape)))
+        F[k : k + 4096] = 1.0 + (C @ X)[:, 0, 0] + D[0, 0]
     turns = (np.unwrap(np.angle(F))[-1] - np.angle(F[0])) / (2 * np.pi)  # counter-clockwise
     assert abs(turns - round(turns)) < 1e-3  # a closed, well-sampled curve
     return -round(turns)
