@@ -454,6 +454,8 @@ def loop_analysis(
     A, B, C = A[np.ix_(keep, keep)], B[keep, :], C[:, keep]
     if coordinates == "acceleration":
         M = loop.input_matrix
+        if M is None:
+            raise AnalysisError("the loop has no input matrix: cut it in torque coordinates")
         B = B @ np.linalg.inv(M)
         C = M @ C
     omega = np.logspace(-3, 5, 3000) if omega is None else np.asarray(omega, dtype=float)

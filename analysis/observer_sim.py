@@ -25,6 +25,13 @@ from .observer import SquareWaveError
 __all__ = ["simulated_square_wave_error", "simulated_sweep", "residual_oscillation", "noise_response"]
 
 
+def _outside_windows(value: float | None) -> float:
+    """The estimation error outside the edge windows, refused when there are no such samples."""
+    if value is None:
+        raise AnalysisError("the run has no samples outside the 2 s windows after the edges: run it longer")
+    return float(value)
+
+
 def simulated_square_wave_error(
     gains: ESOGains | None = None,
     config: Config | None = None,
@@ -65,7 +72,7 @@ def simulated_square_wave_error(
         else f"fal alpha={config.eso.alpha:g} delta={config.eso.delta:g})"
     )
     out = SquareWaveError(
-        max_outside_windows=float(m.disturbance_estimate_error_max),
+        max_outside_windows=_outside_windows(m.disturbance_estimate_error_max),
         rms=float(np.sqrt(np.mean(err * err))),
         max_error=float(np.abs(err).max()),
         source=label,

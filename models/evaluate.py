@@ -12,12 +12,30 @@ C-contiguous NumPy array of shape ``(m, n)`` (or any contiguous array of ``n·m`
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["call_into", "BufferedFunction"]
+__all__ = ["call_into", "BufferedFunction", "point"]
+
+
+def point(setter: Callable[..., Any], i: int, array: np.ndarray) -> None:
+    """Point argument / result *i* of a ``Function.buffer()`` at the contiguous *array* (no copy).
+
+    Parameters
+    ----------
+    setter : callable
+        ``buffer.set_arg`` or ``buffer.set_res``.
+    i : int
+        Index of the argument or result.
+    array : ndarray
+        Contiguous float64 data (kept alive by the caller until the evaluation).
+    """
+    # CasADi's SWIG wrapper takes the buffer as (pointer, size) from one memoryview; its stub
+    # declares both, so the call is typed loosely here, in this one place
+    setter(i, memoryview(array))  # type: ignore[arg-type]
 
 
 def call_into(fun: ca.Function, args: Sequence[np.ndarray], results: Sequence[np.ndarray]) -> None:
@@ -32,9 +50,9 @@ def call_into(fun: ca.Function, args: Sequence[np.ndarray], results: Sequence[np
     """
     buf, evaluate = fun.buffer()
     for i, a in enumerate(args):
-        buf.set_arg(i, memoryview(a))
+        point(buf.set_arg, i, a)
     for i, r in enumerate(results):
-        buf.set_res(i, memoryview(r))
+        point(buf.set_res, i, r)
     evaluate()
 
 
@@ -62,9 +80,9 @@ class BufferedFunction:
         self.res = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
         self._buf, self._eval = fun.buffer()
         for i, a in enumerate(self.args):
-            self._buf.set_arg(i, memoryview(a))
+            point(self._buf.set_arg, i, a)
         for i, r in enumerate(self.res):
-            self._buf.set_res(i, memoryview(r))
+            point(self._buf.set_res, i, r)
 
     def __call__(self) -> list[np.ndarray]:
         """Evaluate on the current :attr:`args`; returns :attr:`res`.

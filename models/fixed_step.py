@@ -47,6 +47,7 @@ from dmeda_ctrl.errors import ModelError
 from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
 from .compiled import compile_cached
 from .eso import ESO_STATES
+from .evaluate import point
 from .integrators import rk4_expr, rk4_step
 
 __all__ = [
@@ -75,21 +76,6 @@ _CACHE_SIZE = 32
 _SIMULATORS: OrderedDict[tuple[Any, ...], FixedStepSimulator] = OrderedDict()
 _DIGESTS: weakref.WeakKeyDictionary[ClosedLoop, str] = weakref.WeakKeyDictionary()
 _LOCK = threading.Lock()
-
-
-def point(setter: Callable[..., Any], i: int, array: np.ndarray) -> None:
-    """Point argument / result *i* of a ``Function.buffer()`` at the contiguous *array* (no copy).
-
-    Parameters
-    ----------
-    setter : callable
-        ``buffer.set_arg`` or ``buffer.set_res``.
-    i : int
-        Index of the argument or result.
-    array : ndarray
-        Contiguous float64 data (kept alive by the caller until the evaluation).
-    """
-    setter(i, memoryview(array))  # type: ignore[arg-type]
 
 
 def _source_digest() -> str:

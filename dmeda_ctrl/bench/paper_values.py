@@ -11,6 +11,8 @@ columns: the paper never says which planner each controller column used.
 
 from __future__ import annotations
 
+from typing import Any
+
 __all__ = [
     "TABLE1",
     "TABLE1_ALGORITHM_MAP",
@@ -47,7 +49,7 @@ CONTROLLERS = ("dme-da", "pso-ga-pid", "aco-nn", "ga-smc")
 TABLE2_COLUMNS = {"dme-da": "DME-DA", "pso-ga-pid": "PSO-GA-PID", "aco-nn": "ACO-NN", "ga-smc": "GA-SMC"}
 
 #: Fig. 7 claims (objective value of the best-so-far at an iteration).
-FIG7 = {
+FIG7: dict[str, dict[str, Any]] = {
     "bent_cigar": {
         "de-mmaco": "converges rapidly and stabilises at 0",
         "at_iteration_50": {"pso": 0.04, "acor": 0.12},
