@@ -47,9 +47,6 @@ __all__ = [
 _c_bool = ctypes.c_bool
 _c_int = ctypes.c_int
 _c_double = ctypes.c_double
-_c_size = ctypes.c_size_t
-_P = ctypes.POINTER
-_VR = ctypes.c_uint32
 
 
 class FMUAdapter(ModelExchangeCalls):

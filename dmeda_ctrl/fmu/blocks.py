@@ -79,6 +79,8 @@ class Block:
         self.name = name
         self.variables: dict[str, Port] = {}
         self.stop_time: float | None = None
+        #: output -> the inputs it depends on without delay (filled by the subclasses)
+        self._deps: dict[str, set[str]] = {}
 
     # ---- description -------------------------------------------------------------------
     @property
@@ -104,6 +106,9 @@ class Block:
     def depends(self, output: str) -> set[str]:
         """Inputs that *output* depends on without delay (direct feedthrough).
 
+        FMU blocks take them from the model structure, native blocks from CasADi's Jacobian
+        sparsity; signal blocks have none.
+
         Parameters
         ----------
         output : str
@@ -113,7 +118,7 @@ class Block:
         -------
         set of str
         """
-        return set()
+        return self._deps.get(output, set())
 
     @property
     def feedthrough(self) -> bool:
@@ -269,20 +274,6 @@ class FMUBlock(Block):
         self._connected_inputs: list[str] = []
         exp = md.defaultExperiment
         self.default_step = float(exp.stepSize) if exp is not None and exp.stepSize else None
-
-    def depends(self, output: str) -> set[str]:
-        """Direct-feedthrough inputs of *output* (from the model structure).
-
-        Parameters
-        ----------
-        output : str
-            Output name.
-
-        Returns
-        -------
-        set of str
-        """
-        return self._deps.get(output, set())
 
     def set_parameter(self, name: str, value: Any) -> None:
         """Set a parameter before initialisation (checked: causality, type, range).

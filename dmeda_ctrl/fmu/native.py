@@ -94,20 +94,6 @@ class NativeBlock(Block):
             raise ModelError(f"{name}: x0 needs {len(states)} and p {len(parameters)} values")
         self._deps = _casadi_dependencies(function, self.input_names, self.output_names)
 
-    def depends(self, output: str) -> set[str]:
-        """Inputs *output* depends on (from CasADi's Jacobian sparsity).
-
-        Parameters
-        ----------
-        output : str
-            Output name.
-
-        Returns
-        -------
-        set of str
-        """
-        return self._deps.get(output, set())
-
     def set_parameter(self, name: str, value: Any) -> None:
         """Set parameter *name*.
 

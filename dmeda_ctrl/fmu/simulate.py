@@ -24,6 +24,7 @@ from dmeda_ctrl.limits import check_limit
 
 from .adapter import VariableInfo, check_value, describe_variables
 from .reader import open_fmu
+from .values import flat_columns
 
 __all__ = ["simulate_with_fmpy", "input_table", "check_start_values", "result_columns", "check_result"]
 
@@ -121,16 +122,7 @@ def result_columns(res: np.ndarray) -> dict[str, np.ndarray]:
     dict
         Column name -> 1-D array.
     """
-    out: dict[str, np.ndarray] = {}
-    for name in res.dtype.names or ():
-        col = res[name]
-        if col.ndim == 1:
-            out[name] = col
-            continue
-        flat = col.reshape(col.shape[0], -1)
-        for j, idx in enumerate(np.ndindex(*col.shape[1:])):
-            out[f"{name}[{','.join(str(i + 1) for i in idx)}]"] = flat[:, j]
-    return out
+    return flat_columns((name, res[name]) for name in res.dtype.names or ())
 
 
 def check_result(res: np.ndarray, source: str) -> None:

@@ -105,7 +105,7 @@ class StagePart:
         ndarray
         """
         parts = [b.adapter.get_states().copy() for b in self.fmus] + [b.x.copy() for b in self.natives]
-        return np.concatenate(parts) if parts else np.zeros(0)
+        return _stack(parts)
 
     def rate(self, t: float, x: np.ndarray) -> np.ndarray:
         """Stacked derivatives at (t, x).
@@ -125,7 +125,7 @@ class StagePart:
         parts = [b.adapter.get_derivatives().copy() for b in self.fmus] + [
             b.xdot.copy() for b in self.natives
         ]
-        return np.concatenate(parts) if parts else np.zeros(0)
+        return _stack(parts)
 
     def indicators(self, t: float, x: np.ndarray) -> np.ndarray:
         """Stacked event indicators at (t, x).
@@ -143,7 +143,7 @@ class StagePart:
         """
         self.evaluate(t, x)
         parts = [b.adapter.get_event_indicators().copy() for b in self.fmus]
-        return np.concatenate(parts) if parts else np.zeros(0)
+        return _stack(parts)
 
     def commit(self, t: float, x: np.ndarray) -> None:
         """Accept (t, x).
@@ -199,4 +199,8 @@ class StagePart:
         ndarray
         """
         parts = [b.adapter.get_nominals() for b in self.fmus] + [np.ones(b.x.size) for b in self.natives]
-        return np.concatenate(parts) if parts else np.zeros(0)
+        return _stack(parts)
+
+
+def _stack(parts: list[np.ndarray]) -> np.ndarray:
+    return np.concatenate(parts) if parts else np.zeros(0)

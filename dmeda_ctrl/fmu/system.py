@@ -50,12 +50,14 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.errors import DivergenceError, FMUInputError, SimulationError
+from dmeda_ctrl.io import atomic_write_text
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import require_choice, require_positive
 
 from .blocks import Block, FMUBlock
 from .events import SOLVERS
 from .native import NativeBlock, SignalBlock
+from .values import flat_columns
 
 __all__ = [
     "Connection",
@@ -174,15 +176,7 @@ class SystemResult:
         -------
         dict
         """
-        out: dict[str, np.ndarray] = {"time": self.time}
-        for name, arr in self.outputs.items():
-            if arr.ndim == 1:
-                out[name] = arr
-                continue
-            flat = arr.reshape(arr.shape[0], -1)
-            for j, idx in enumerate(np.ndindex(*arr.shape[1:])):
-                out[f"{name}[{','.join(str(i + 1) for i in idx)}]"] = flat[:, j]
-        return out
+        return {"time": self.time, **flat_columns(self.outputs.items())}
 
     def to_csv(self, path: str | os.PathLike[str]) -> None:
         """Write :meth:`columns` as CSV (atomically).
@@ -192,8 +186,6 @@ class SystemResult:
         path : path
             Target file.
         """
-        from dmeda_ctrl.io import atomic_write_text
-
         cols = self.columns()
         lines = [",".join(cols)]
         values = list(cols.values())

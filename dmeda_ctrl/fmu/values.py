@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import ctypes
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,7 +19,7 @@ import numpy as np
 
 from dmeda_ctrl.errors import FMUError, FMUInputError
 
-__all__ = ["VariableInfo", "ValueBuffer", "describe_variables", "check_value", "TYPES"]
+__all__ = ["VariableInfo", "ValueBuffer", "describe_variables", "check_value", "flat_columns", "TYPES"]
 
 _VR = ctypes.c_uint32
 _c_size = ctypes.c_size_t
@@ -296,3 +296,28 @@ def n_states(md: Any, variables: dict[str, VariableInfo]) -> int:
     if n is not None:
         return int(n)
     return sum(variables[d.variable.name].size for d in md.derivatives)
+
+
+def flat_columns(arrays: Iterable[tuple[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """CSV columns of recorded variables: an array variable ``y`` as ``y[1]``, ``y[2]``, ...
+
+    Parameters
+    ----------
+    arrays : iterable of (str, ndarray)
+        Variable name and its samples (first axis: time; further axes: the array's shape).
+
+    Returns
+    -------
+    dict
+        Column name -> 1-D array (views of the given arrays), in the given order; the
+        indices of an array element are 1-based, as in FMI 3 and Modelica.
+    """
+    out: dict[str, np.ndarray] = {}
+    for name, arr in arrays:
+        if arr.ndim == 1:
+            out[name] = arr
+            continue
+        flat = arr.reshape(arr.shape[0], -1)
+        for j, idx in enumerate(np.ndindex(*arr.shape[1:])):
+            out[f"{name}[{','.join(str(i + 1) for i in idx)}]"] = flat[:, j]
+    return out
