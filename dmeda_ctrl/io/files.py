@@ -18,7 +18,13 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import OutputPathError
-from .temporaries import _names_temp, _new_temp_file, _old_name, _remove_created, _replace, _write_error
+from .temporaries import (
+    _errors_name_target,
+    _new_temp_file,
+    _old_name,
+    _remove_created,
+    _replace,
+)
 
 __all__ = ["check_output_file", "OutputFiles", "atomic_path", "atomic_write_bytes", "atomic_write_text"]
 
@@ -188,12 +194,8 @@ class OutputFiles:
         if self._closed or key not in self._targets:
             raise OutputPathError(f"{os.fspath(path)!r} is not an output of this command")
         target, tmp = self._targets[key], self._temps[key]
-        try:
+        with _errors_name_target(tmp, target):
             yield tmp
-        except OSError as exc:
-            if _names_temp(exc, [tmp]):
-                raise _write_error(exc, target) from exc
-            raise
         self._written.add(key)
 
     def commit(self) -> list[Path]:
@@ -294,12 +296,8 @@ def atomic_path(path: _PathLike, suffix: str | None = None) -> Iterator[Path]:
     tmp = _new_temp_file(target, suffix, created)
     done = False
     try:
-        try:
+        with _errors_name_target(tmp, target):
             yield tmp
-        except OSError as exc:
-            if _names_temp(exc, [tmp]):
-                raise _write_error(exc, target) from exc
-            raise
         _replace(tmp, target)
         done = True
     finally:

@@ -26,8 +26,8 @@ from ..errors import OutputPathError
 from .files import atomic_write_text
 from .jsonio import JSON_SCHEMA, dumps_json
 from .temporaries import (
+    _errors_name_target,
     _make_parents,
-    _names_temp,
     _old_name,
     _remove_created,
     _temp_prefix,
@@ -235,12 +235,8 @@ def atomic_directory(path: _PathLike, overwrite: bool = True, check: Any = None)
         raise _write_error(exc, target) from exc
     done = False
     try:
-        try:
+        with _errors_name_target(tmp, target):
             yield tmp
-        except OSError as exc:
-            if _names_temp(exc, [tmp]):
-                raise _write_error(exc, target) from exc
-            raise
         if check is not None:
             check()
         _swap_directory(tmp, target)

@@ -17,7 +17,7 @@ import re
 import shutil
 import stat
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from ..errors import OutputPathError, OutputWriteError
@@ -178,6 +178,17 @@ def _names_temp(exc: BaseException, temps: Iterable[Path]) -> bool:
         if filename is not None and any(os.fspath(filename).startswith(n) for n in names):
             return True
     return False
+
+
+@contextlib.contextmanager
+def _errors_name_target(tmp: Path, target: Path) -> Iterator[None]:
+    """An OSError about the temporary *tmp* raised in the block names *target* instead."""
+    try:
+        yield
+    except OSError as exc:
+        if _names_temp(exc, [tmp]):
+            raise _write_error(exc, target) from exc
+        raise
 
 
 def _make_parents(folder: Path) -> list[Path]:
