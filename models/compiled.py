@@ -117,6 +117,20 @@ def _build_library(f: ca.Function, code: str, cc: str, flags: tuple[str, ...], t
     return None
 
 
+def _library_path(
+    name: str,
+    mark: str,
+    source: str,
+    cc: str,
+    flags: tuple[str, ...],
+    directory: str | os.PathLike[str] | None,
+) -> Path:
+    """The cached library of *source* (C code, or a recipe with *mark* ``"r"``) built by *cc*."""
+    key = hashlib.sha256("\0".join([source, cc, *flags, _CASADI_VERSION]).encode()).hexdigest()[:24]
+    folder = Path(directory) if directory is not None else cache_dir()
+    return folder / f"{name}_{mark}{key}.so"
+
+
 def _code(f: ca.Function) -> str:
     gen = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
     gen.add(f)
@@ -157,9 +171,7 @@ def compile_function(
         return _fallback(f, "no C compiler found", start)
     name = f.name()
     code = _code(f)
-    key = hashlib.sha256("\0".join([code, cc, *flags, _CASADI_VERSION]).encode()).hexdigest()[:24]
-    folder = Path(directory) if directory is not None else cache_dir()
-    target = folder / f"{name}_{key}.so"
+    target = _library_path(name, "", code, cc, flags, directory)
     cached = target.is_file()
     if not cached:
         error = _build_library(f, code, cc, flags, target)
@@ -201,9 +213,7 @@ def compile_cached(
     cc = _compiler()
     if cc is None:
         return _fallback(build(), "no C compiler found", start)
-    key = hashlib.sha256("\0".join([recipe, cc, *flags, _CASADI_VERSION]).encode()).hexdigest()[:24]
-    folder = Path(directory) if directory is not None else cache_dir()
-    target = folder / f"{name}_r{key}.so"
+    target = _library_path(name, "r", recipe, cc, flags, directory)
     if target.is_file():
         loaded = _load(name, target, start, True)
         if loaded is not None:
