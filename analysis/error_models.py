@@ -34,6 +34,10 @@ import numpy as np
 
 from dmeda_ctrl.config import Config, ESOGains, KinematicGains, default_config
 from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.models.eso import eso_model
+from dmeda_ctrl.models.kinematic import kinematic_model, reference_rate
+from dmeda_ctrl.models.plant import DISTURBANCE_INPUT_NAMES, plant_model
+from dmeda_ctrl.models.velocity import get_velocity_controller
 from dmeda_ctrl.options import require_finite
 
 from .linearisation import LinearisationResult, linearise_function
@@ -72,8 +76,6 @@ def _pose_from_errors(e, ref):
 
 def _error_rate_function(errors: ca.Function) -> ca.Function:
     """ė = ∂E/∂q q̇ + ∂E/∂ref ṙef for the error map E = errors(q, ref)."""
-    from dmeda_ctrl.models.kinematic import reference_rate
-
     q = ca.SX.sym("q", 3)
     ref = ca.SX.sym("ref", 7)
     qdot = ca.SX.sym("qdot", 3)
@@ -104,8 +106,6 @@ def kinematic_error_function(
     casadi.Function
         ``kinematic_error(e, dV) -> edot``.
     """
-    from dmeda_ctrl.models.kinematic import kinematic_model
-
     kin = kinematic_model(gains or KinematicGains())
     ref = _reference(_finite("v_ref", v_ref), _finite("omega_ref", omega_ref), _finite("heading", heading))
     e = ca.SX.sym("e", 3)
@@ -196,8 +196,6 @@ class ErrorLoop:
 
 def _static_controller(name: str, config: Config) -> Any:
     """The velocity controller *name*; the error models need a static one (no states)."""
-    from dmeda_ctrl.models.velocity import get_velocity_controller
-
     ctrl = get_velocity_controller(name, config)
     if ctrl.n_states:
         raise AnalysisError(
@@ -254,10 +252,6 @@ def tracking_error_loop(
     -------
     ErrorLoop
     """
-    from dmeda_ctrl.models.eso import eso_model
-    from dmeda_ctrl.models.kinematic import kinematic_model
-    from dmeda_ctrl.models.plant import plant_model
-
     config = config or default_config()
     gains = eso or config.eso
     v_ref, omega_ref = _finite("v_ref", v_ref), _finite("omega_ref", omega_ref)
@@ -338,8 +332,6 @@ def tracking_error_model(
         The assembled steady state is not an equilibrium (|ẋ| > 1e-8), which would mean
         the models are inconsistent (only checked when ``check_equilibrium``).
     """
-    from dmeda_ctrl.models.plant import DISTURBANCE_INPUT_NAMES
-
     loop = tracking_error_loop(config, v_ref, omega_ref, heading, eso, controller)
     lin = linearise_function(
         loop.f,

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from dmeda_ctrl.config import ESOGains
+from dmeda_ctrl.config import ESOGains, default_config
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.models.eso import ESODesign, design_eso
@@ -566,8 +566,6 @@ def recommend_bandwidth(
     -------
     Recommendation
     """
-    from dmeda_ctrl.config import default_config
-
     from .error_models import straight_line_kinematic_poles, tracking_error_model
     from .stability import stability
 

@@ -19,6 +19,8 @@ import numpy as np
 
 from dmeda_ctrl.config import Config, ESOGains, default_config
 from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
+from dmeda_ctrl.models.simulate import simulate
 
 from .observer import SquareWaveError
 
@@ -54,9 +56,6 @@ def simulated_square_wave_error(
     -------
     (SquareWaveError, SimulationResult)
     """
-    from dmeda_ctrl.models.closed_loop import closed_loop
-    from dmeda_ctrl.models.simulate import simulate
-
     config = config or default_config()
     if gains is not None:
         if not isinstance(gains, ESOGains):
@@ -116,9 +115,6 @@ def residual_oscillation(
     friction limit cycle with |ω| of the order of the friction smoothing v_s; a stable
     one decays to numerical zero.
     """
-    from dmeda_ctrl.models.closed_loop import closed_loop
-    from dmeda_ctrl.models.simulate import simulate
-
     if not (0 < settle < duration):
         raise AnalysisError(f"need 0 < settle < duration, got settle={settle}, duration={duration}")
     config = config or default_config()
@@ -151,9 +147,6 @@ def noise_response(
     commanded torque τ_r after *settle* seconds, and the steady position-error maximum:
     the time-domain counterpart of the noise gains (y → z2 and y → u).
     """
-    from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
-    from dmeda_ctrl.models.simulate import simulate
-
     config = config or default_config()
     if gains is not None:
         config = dataclasses.replace(config, eso=gains)

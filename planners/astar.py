@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from dmeda_ctrl.errors import ConfigError
+
 from ._numba import njit
 from .grid import GridMap
 
@@ -276,8 +278,6 @@ class AStarOptions:
 
     def __post_init__(self) -> None:
         if self.heuristic not in ("octile", "none"):
-            from dmeda_ctrl.errors import ConfigError
-
             raise ConfigError(f"A* heuristic must be 'octile' or 'none' (Dijkstra), got {self.heuristic!r}")
 
 

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.options import (
     require_in_range,
     require_int,
@@ -193,8 +194,6 @@ class PSORRTOptions:
         require_nonnegative("c1", self.c1)
         require_nonnegative("c2", self.c2)
         if self.heuristic != "none":
-            from dmeda_ctrl.errors import ConfigError
-
             raise ConfigError(f"PSO-RRT has no heuristic option (use 'none'), got {self.heuristic!r}")
 
 

@@ -33,7 +33,18 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.errors import BenchmarkError
+from dmeda_ctrl.models.disturbance import square_wave
+from dmeda_ctrl.models.evaluate import BufferedFunction
+from dmeda_ctrl.models.plant import PLANT_DISTURBANCES, PLANT_INPUTS, PLANT_STATES
+from dmeda_ctrl.models.simulate import fixed_step_simulator, simulate
 from dmeda_ctrl.options import require_positive
+
+from .blocks import FMUBlock
+from .export import build_closed_loop, export_plant_fmu
+from .master import controller_function, cosimulate
+from .native import _as_block_function, _fused_step
+from .reader import open_fmu
+from .system import System
 
 __all__ = ["cosim_benchmark", "hand_loop"]
 
@@ -56,13 +67,6 @@ def hand_loop(fmu_path: str | Path, loop: Any, duration: float, step: float) -> 
         ``loop_seconds``, ``steps``, ``states`` (final plant state), ``position``
         (x, y history for the cross-check).
     """
-
-    from dmeda_ctrl.models.evaluate import BufferedFunction
-
-    from .master import controller_function
-    from .native import _as_block_function, _fused_step
-    from .reader import open_fmu
-
     n = int(math.ceil(duration / step - 1e-9))
     t0 = float(loop.t0)
     grid = t0 + step * np.arange(n + 1)
@@ -112,8 +116,6 @@ def _hand_fmu(h: Any, t0: float, x0: np.ndarray) -> tuple[Any, Any, Any, Any, An
 
     from fmpy.fmi2 import FMU2Slave
 
-    from dmeda_ctrl.models.plant import PLANT_DISTURBANCES, PLANT_INPUTS, PLANT_STATES
-
     md = h.model_description
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(h.directory), modelIdentifier=h.model_identifier)
     fmu.instantiate()
@@ -144,9 +146,6 @@ def _best(fn: Any, repeats: int) -> tuple[float, Any]:
 
 
 def _alone(path: Path, duration: float, step: float) -> dict[str, Any]:
-    from .blocks import FMUBlock
-    from .system import System
-
     with System([FMUBlock("plant", path)]) as s:
         res = s.run(duration, step)
     return {
@@ -181,12 +180,6 @@ def cosim_benchmark(
         hand_loop per step), ``hand_vs_master_max_position_difference_m`` and
         ``master_vs_native_max_position_difference_m``.
     """
-    from dmeda_ctrl.models.disturbance import square_wave
-    from dmeda_ctrl.models.simulate import fixed_step_simulator, simulate
-
-    from .export import build_closed_loop, export_plant_fmu
-    from .master import cosimulate
-
     duration = require_positive("duration", duration)
     step = require_positive("step", step)
     if int(repeats) < 1:

@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike
 
 from dmeda_ctrl.config import RobotParameters
 from dmeda_ctrl.errors import ModelError, SimulationError
+from dmeda_ctrl.models.plant import plant_model
 
 __all__ = ["plant_solution", "relative_difference", "rk4_fixed"]
 
@@ -81,8 +82,6 @@ def plant_solution(
     ndarray (N, n_states)
         The states at *times*.
     """
-    from dmeda_ctrl.models.plant import plant_model
-
     params = params or RobotParameters()
     plant = plant_model(params)
     times = np.asarray(times, dtype=float)

@@ -21,6 +21,7 @@ import numpy as np
 from dmeda_ctrl.errors import FMUInputError, ModelError
 from dmeda_ctrl.models.evaluate import BufferedFunction
 from dmeda_ctrl.models.integrators import rk4_expr
+from dmeda_ctrl.models.plant import PLANT_INPUTS, PLANT_STATES
 
 from .blocks import Block, Port, _noop3
 from .values import VariableInfo, check_value
@@ -380,9 +381,7 @@ def controller_block(loop: Any, name: str = "ctrl", p: Any = None, x0: Any = Non
     -------
     NativeBlock
     """
-    from dmeda_ctrl.models.plant import PLANT_INPUTS, PLANT_STATES
-
-    from .master import controller_function
+    from .master import controller_function  # deferred: master imports this module
 
     fun = controller_function(loop)
     n_plant = PLANT_STATES.size
