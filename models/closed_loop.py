@@ -33,7 +33,7 @@ fixed-step simulator can instead apply the exact delay with a shift register on
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -497,56 +497,34 @@ def _kinematic_functions() -> tuple[ca.Function, ca.Function]:
     return law, rate
 
 
-def closed_loop(
-    config: Config | None = None,
-    reference: Reference | str | None = None,
-    disturbance_spec: DisturbanceSpec | DisturbanceProfile | str | None = None,
-    velocity_controller: VelocityControllerModel | str | None = None,
-    options: ClosedLoopOptions | None = None,
-) -> ClosedLoop:
-    """Assemble the closed loop symbolically (SX) and freeze it into named Functions.
+def _as_controller(
+    controller: VelocityControllerModel | str | None, config: Config
+) -> VelocityControllerModel:
+    """The velocity controller: DME-DA by default, a name looked up in the registry."""
+    if controller is None:
+        return dme_da_controller(config)
+    if isinstance(controller, str):
+        return get_velocity_controller(controller, config)
+    return controller
 
-    Parameters
-    ----------
-    config : Config, optional
-        Robot parameters (plant defaults and the controllers' nominal model), kinematic,
-        dynamic and ESO gains. Default :func:`~dmeda_ctrl.config.default_config`.
-    reference : Reference or str, optional
-        Reference trajectory (default: the circle) or ``"line"``/``"circle"``/path.
-    disturbance_spec : DisturbanceSpec, DisturbanceProfile or str, optional
-        Default ``"constant"`` (the paper's ε_d); a bare profile is added on top of ε_d.
-    velocity_controller : VelocityControllerModel or str, optional
-        Default DME-DA (:func:`~.dme_da.dme_da_controller`); a name is looked up in
-        :data:`~.velocity.VELOCITY_CONTROLLERS`.
-    options : ClosedLoopOptions, optional
 
-    Returns
-    -------
-    ClosedLoop
-    """
-    config = config or default_config()
-    reference = _as_reference(reference)
-    dist = _as_disturbance(disturbance_spec)
-    if velocity_controller is None:
-        velocity_controller = dme_da_controller(config)
-    elif isinstance(velocity_controller, str):
-        velocity_controller = get_velocity_controller(velocity_controller, config)
-    ctrl = velocity_controller
-    options = options or ClosedLoopOptions()
-    if not isinstance(options, ClosedLoopOptions):
-        raise ModelError(f"options must be ClosedLoopOptions, got {type(options).__name__}")
+#: ``signals(x_core, delayed_in=None) -> (ẋ_core, delayed signal, outputs)`` (see :func:`_signal_graph`).
+_Signals = Callable[..., tuple[Any, Any, list[Any]]]
 
-    plant = plant_model(config.robot)
-    states, parameters = _layouts(config, dist, ctrl, options, plant)
-    core_states = Layout.concat("x_core", **{g: states.group(g) for g in ("plant", "eso", "controller")})
-    n_core = core_states.size
-    width = len(DELAYED_SIGNALS[options.delay_signal])
-    n_delay = states.size - n_core
 
-    x = states.sym()
-    t = ca.SX.sym("t")
-    p = parameters.sym()
-    noise = ca.SX.sym("noise", 2)
+def _signal_graph(
+    config: Config,
+    reference: Reference,
+    dist: DisturbanceSpec,
+    ctrl: VelocityControllerModel,
+    options: ClosedLoopOptions,
+    plant: PlantModel,
+    core_states: Layout,
+    parameters: Layout,
+    symbols: tuple[Any, Any, Any],
+) -> _Signals:
+    """The closed-loop signal flow over the symbols ``(t, p, noise)``, as a function of the core states."""
+    t, p, noise = symbols
     law, rate = _kinematic_functions()
     ref = reference.function(t)
     w = dist.profile.function(t)
@@ -557,7 +535,7 @@ def closed_loop(
     lim = options.torque_limit
     on_command = options.delay_signal == "command"
 
-    def signals(xk, delayed_in=None):
+    def signals(xk: Any, delayed_in: Any = None) -> tuple[Any, Any, list[Any]]:
         """Every closed-loop signal for core states *xk* and the delayed signal's output."""
         xp, z, xc = (core_states.part(xk, g) for g in ("plant", "eso", "controller"))
         q, vel = PLANT_STATES.part(xp, "pose"), PLANT_STATES.part(xp, "velocity")
@@ -594,8 +572,21 @@ def closed_loop(
         ]
         return xdot, ca.vertcat(vc, dvc) if on_command else tau, out
 
+    return signals
+
+
+def _loop_functions(
+    signals: _Signals,
+    x: Any,
+    symbols: tuple[Any, Any, Any],
+    n_core: int,
+    width: int,
+    options: ClosedLoopOptions,
+) -> dict[str, ca.Function]:
+    """The named Functions of :class:`ClosedLoop` (``f``, ``f_noisy``, ``outputs``, ``core``, ``core_outputs``)."""
+    t, p, noise = symbols
     xk = x[:n_core]
-    if n_delay:
+    if x.numel() > n_core:
         _, d_out, _ = signals(xk)  # the delayed signal never depends on its own delayed copy
         d_in, xd_dot = pade_delay(d_out, x[n_core:], options.delay, options.pade_order)
         xdot_core, _, outs = signals(xk, d_in)
@@ -623,13 +614,54 @@ def closed_loop(
     core_outputs = ca.Function(
         "closed_loop_core_outputs", [x_core, t, p, noise, d_sym], core_outs, core_names, list(OUTPUT_NAMES)
     )
+    return dict(f=f, f_noisy=f_noisy, core=core, core_outputs=core_outputs, outputs=outputs)
 
+
+def closed_loop(
+    config: Config | None = None,
+    reference: Reference | str | None = None,
+    disturbance_spec: DisturbanceSpec | DisturbanceProfile | str | None = None,
+    velocity_controller: VelocityControllerModel | str | None = None,
+    options: ClosedLoopOptions | None = None,
+) -> ClosedLoop:
+    """Assemble the closed loop symbolically (SX) and freeze it into named Functions.
+
+    Parameters
+    ----------
+    config : Config, optional
+        Robot parameters (plant defaults and the controllers' nominal model), kinematic,
+        dynamic and ESO gains. Default :func:`~dmeda_ctrl.config.default_config`.
+    reference : Reference or str, optional
+        Reference trajectory (default: the circle) or ``"line"``/``"circle"``/path.
+    disturbance_spec : DisturbanceSpec, DisturbanceProfile or str, optional
+        Default ``"constant"`` (the paper's ε_d); a bare profile is added on top of ε_d.
+    velocity_controller : VelocityControllerModel or str, optional
+        Default DME-DA (:func:`~.dme_da.dme_da_controller`); a name is looked up in
+        :data:`~.velocity.VELOCITY_CONTROLLERS`.
+    options : ClosedLoopOptions, optional
+
+    Returns
+    -------
+    ClosedLoop
+    """
+    config = config or default_config()
+    reference = _as_reference(reference)
+    dist = _as_disturbance(disturbance_spec)
+    ctrl = _as_controller(velocity_controller, config)
+    options = options or ClosedLoopOptions()
+    if not isinstance(options, ClosedLoopOptions):
+        raise ModelError(f"options must be ClosedLoopOptions, got {type(options).__name__}")
+
+    plant = plant_model(config.robot)
+    states, parameters = _layouts(config, dist, ctrl, options, plant)
+    core_states = Layout.concat("x_core", **{g: states.group(g) for g in ("plant", "eso", "controller")})
+    width = len(DELAYED_SIGNALS[options.delay_signal])
+
+    x = states.sym()
+    symbols = (ca.SX.sym("t"), parameters.sym(), ca.SX.sym("noise", 2))
+    signals = _signal_graph(config, reference, dist, ctrl, options, plant, core_states, parameters, symbols)
     return ClosedLoop(
-        f=f,
-        f_noisy=f_noisy,
-        core=core,
-        core_outputs=core_outputs,
-        outputs=outputs,
+        **_loop_functions(signals, x, symbols, core_states.size, width, options),
         states=states,
         parameters=parameters,
         reference=reference,
