@@ -14,7 +14,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ..cli import add_input_file, finite_float, positive_float
+from ..cli import ArgumentParser, add_input_file, emit, finite_float, positive_float
+from ..errors import AnalysisError
+from . import config_from_args
 
 HELP = "linear analysis: ESO gain study, kinematic error model, velocity-loop margins"
 
@@ -46,11 +48,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser : argparse.ArgumentParser
         The subcommand's parser.
     """
-    from ..cli import ArgumentParser
-
     sub = parser.add_subparsers(dest="analysis", metavar="ANALYSIS", parser_class=ArgumentParser)
     sub.required = True
 
+    _add_observer_parser(sub)
+    _add_kinematic_parser(sub)
+    _add_loop_parser(sub)
+
+
+def _add_observer_parser(sub: Any) -> None:
+    """``dmeda analyse observer``: one ESO gain choice or a bandwidth sweep."""
     p = sub.add_parser(
         "observer",
         help="ESO gains: poles, disturbance bandwidth, noise gains, square-wave error",
@@ -88,6 +95,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _common(p)
     p.set_defaults(_analysis=_observer)
 
+
+def _add_kinematic_parser(sub: Any) -> None:
+    """``dmeda analyse kinematic``: the kinematic error model."""
     p = sub.add_parser(
         "kinematic",
         help="straight-line / circle kinematic error model: poles, damping",
@@ -104,6 +114,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _common(p)
     p.set_defaults(_analysis=_kinematic)
 
+
+def _add_loop_parser(sub: Any) -> None:
+    """``dmeda analyse loop``: the velocity loops broken at the plant input."""
     p = sub.add_parser(
         "loop",
         help="velocity loops broken at the plant input: margins, Ms, Mt, bandwidths",
@@ -170,12 +183,9 @@ def _observer_text(d: dict[str, Any]) -> str:
 
 def _observer(args: argparse.Namespace, config: Any) -> None:
     from ..analysis.observer import analyse_observer, observer_sweep, parse_sweep_range
-    from ..cli import emit
 
     if args.sweep_bandwidth is not None:
         if args.beta1 is not None or args.beta2 is not None or args.bandwidth is not None:
-            from ..errors import AnalysisError
-
             raise AnalysisError("--sweep-bandwidth cannot be combined with --beta1/--beta2/--bandwidth")
         values = [float(w) for w in parse_sweep_range(args.sweep_bandwidth)]
         sweep = observer_sweep(
@@ -217,7 +227,6 @@ def _kinematic(args: argparse.Namespace, config: Any) -> None:
 
     from ..analysis.error_models import kinematic_error_model, straight_line_kinematic_poles
     from ..analysis.stability import stability
-    from ..cli import emit
 
     k = config.kinematic
     gains = dataclasses.replace(
@@ -258,7 +267,6 @@ def _loop(args: argparse.Namespace, config: Any) -> None:
     from ..analysis.loops import loop_analysis
     from ..analysis.observer import eso_gains
     from ..analysis.report import eso_choice
-    from ..cli import emit
 
     if args.eso_beta1 is not None or args.eso_beta2 is not None or args.eso_bandwidth is not None:
         gains = eso_gains(args.eso_beta1, args.eso_beta2, bandwidth=args.eso_bandwidth)
@@ -312,8 +320,6 @@ def run(args: argparse.Namespace) -> int:
     int
         Exit status 0.
     """
-    from . import config_from_args
-
     config = config_from_args(args)
     args._analysis(args, config)
     return 0

@@ -19,7 +19,10 @@ import argparse
 import sys
 from typing import Any
 
-from ..cli import add_output_folder, info, nonnegative_int, positive_int
+from ..cli import add_output_folder, emit, info, nonnegative_int, positive_int
+from ..errors import ConfigError
+from ..io import check_output_directory
+from ..limits import check_limit
 
 HELP = "reproduce the paper's tables and figures (Table 1, Figs. 7-11, Table 2) beside the paper's numbers"
 
@@ -98,10 +101,6 @@ def run(args: argparse.Namespace) -> int:
     """
     from ..bench.experiments import run_bench
     from ..bench.runner import Executor
-    from ..cli import emit
-    from ..errors import ConfigError
-    from ..io import check_output_directory
-    from ..limits import check_limit
 
     if getattr(args, "config", None):
         raise ConfigError(

@@ -13,6 +13,8 @@ from __future__ import annotations
 import argparse
 
 from ..cache import CACHE_KINDS
+from ..cli import emit
+from ..errors import ConfigError
 
 HELP = "show or clear the user cache (compiled CasADi libraries, numba kernels, reference FMUs)"
 
@@ -65,8 +67,6 @@ def run(args: argparse.Namespace) -> int:
         Exit status 0.
     """
     from ..cache import cache_info, clear_cache
-    from ..cli import emit
-    from ..errors import ConfigError
 
     if args.action == "info":
         if args.kind:

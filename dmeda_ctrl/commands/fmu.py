@@ -20,6 +20,8 @@ from typing import Any
 
 from ..cli import ArgumentParser, _common_options, emit
 from ..errors import FMUInputError
+from ..io import atomic_write_text
+from . import config_from_args
 
 HELP = "export the plant / closed loop as FMUs, validate, simulate and co-simulate them"
 
@@ -207,8 +209,6 @@ def _validate(args: argparse.Namespace) -> int:
 
 def _write_csv(path: str, columns: dict[str, Any]) -> None:
     """Write CSV columns atomically (the whole text is built before anything is written)."""
-    from ..io import atomic_write_text
-
     names = list(columns)
     values = list(columns.values())
     rows = [",".join(names)]
@@ -388,8 +388,6 @@ def run(args: argparse.Namespace) -> int:
     int
         Exit status.
     """
-    from . import config_from_args
-
     if args.fmu_command == "export":
         return _export(args, config_from_args(args))
     if args.fmu_command == "validate":

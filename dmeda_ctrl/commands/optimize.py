@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import argparse
 
-from ..cli import nonnegative_int, positive_int
+from ..cli import emit, nonnegative_int, positive_int
 from ..errors import ConfigError
+from ..limits import check_limit
 
 HELP = "minimise a continuous test function (paper Table 1 / Fig. 7) with DE-MMACO or a baseline"
 
@@ -53,8 +54,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _check_args(args: argparse.Namespace) -> None:
     """Every size checked against its limit before anything is allocated."""
-    from ..limits import check_limit
-
     for name in ("dim", "iterations", "ants"):
         value = getattr(args, name)
         if value < 1:
@@ -78,7 +77,6 @@ def run(args: argparse.Namespace) -> int:
         Exit status 0.
     """
     from ..bench.continuous import protocol_options
-    from ..cli import emit
     from ..optim import Termination, optimizer, problem
 
     _check_args(args)

@@ -29,6 +29,7 @@ from typing import Any
 from ..cli import (
     add_input_file,
     add_output_file,
+    emit,
     nonnegative_float,
     nonnegative_int,
     parse_point,
@@ -183,8 +184,6 @@ def run(args: argparse.Namespace) -> int:
         Exit status 0.
     """
     from dmeda_ctrl.planners.mapio import load_map
-
-    from ..cli import emit
 
     _check_args(args)
     grid = load_map(args.map)

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from ..cli import add_output_folder
+from ..cli import add_output_folder, emit
+from . import config_from_args
 
 HELP = "write the self-contained HTML analysis report (stability, margins, observer gain study)"
 
@@ -55,8 +56,6 @@ def run(args: argparse.Namespace) -> int:
         Exit status 0.
     """
     from ..analysis.report import write_report
-    from ..cli import emit
-    from . import config_from_args
 
     config = config_from_args(args)
     res = write_report(

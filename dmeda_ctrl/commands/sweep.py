@@ -14,7 +14,10 @@ import argparse
 import math
 import sys
 
+from ..cli import emit
 from ..errors import ConfigError
+from ..io import check_output_directory, output_directory
+from . import config_from_args
 
 HELP = "robustness study: Monte Carlo over parameter distributions (and a worst-case search)"
 
@@ -110,7 +113,6 @@ def _check(args: argparse.Namespace) -> None:
 def _spec(args: argparse.Namespace):
     from ..analysis.robustness import LoopSpec
     from ..models.closed_loop import ClosedLoopOptions
-    from . import config_from_args
 
     options = ClosedLoopOptions(torque_limit=args.torque_limit, delay=args.delay, noise=args.noise)
     return LoopSpec(config_from_args(args), args.reference, args.controller, args.disturbance, options)
@@ -143,8 +145,6 @@ def run(args: argparse.Namespace) -> int:
 
     from ..analysis.robustness import parse_distributions, robustness_study, worst_case_search
     from ..analysis.robustness_report import write_study
-    from ..cli import emit
-    from ..io import check_output_directory, output_directory
     from ..models.batch import METRIC_NAMES
     from ..models.simulate import check_run
 

@@ -16,9 +16,11 @@ import sys
 import time
 from typing import Any
 
-from ..cli import add_input_file, add_output_file, nonnegative_int
-from ..errors import ConfigError
+from ..cli import add_input_file, add_output_file, emit, nonnegative_int
+from ..config import ESOGains
+from ..errors import ConfigError, DivergenceError
 from ..limits import check_limit
+from . import config_from_args
 
 HELP = "simulate closed-loop trajectory tracking (DME-DA or a baseline) and report the errors"
 
@@ -33,6 +35,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser : argparse.ArgumentParser
         The subcommand's parser.
     """
+    _add_scenario_arguments(parser)
+    _add_eso_arguments(parser)
+    _add_run_arguments(parser)
+
+
+def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
+    """Reference, controller, duration, disturbance, noise, delay and saturation."""
     add_input_file(
         parser,
         "--reference",
@@ -88,6 +97,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NM",
         help="wheel torque saturation [N·m] (default: none)",
     )
+
+
+def _add_eso_arguments(parser: argparse.ArgumentParser) -> None:
+    """The observer's gains (or bandwidth) and its switch."""
     parser.add_argument("--eso-beta1", type=float, default=None, metavar="B1", help="ESO gain β1")
     parser.add_argument("--eso-beta2", type=float, default=None, metavar="B2", help="ESO gain β2")
     parser.add_argument(
@@ -98,6 +111,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="ESO bandwidth ω_o [rad/s]: β1 = 2ω_o, β2 = ω_o²",
     )
     parser.add_argument("--no-eso", action="store_true", help="disable the ESO compensation")
+
+
+def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """Initial offset, integration, seed and the outputs."""
     parser.add_argument(
         "--initial-offset",
         type=float,
@@ -176,9 +193,6 @@ def _check_args(args: argparse.Namespace) -> None:
 
 
 def _config(args: argparse.Namespace):
-    from ..config import ESOGains
-    from . import config_from_args
-
     config = config_from_args(args)
     eso = config.eso
     if args.eso_bandwidth is not None:
@@ -291,8 +305,6 @@ def run(args: argparse.Namespace) -> int:
     (``"diverged": true``, the reason and the time).
     """
     _check_args(args)
-    from ..cli import emit
-    from ..errors import DivergenceError
     from ..models.simulate import check_run, simulate
 
     start = time.perf_counter()
