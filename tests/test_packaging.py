@@ -387,3 +387,16 @@ def test_citation_metadata() -> None:
     assert cff["license"] == "BSD-3-Clause" and cff["title"] and cff["authors"]
     changelog = (_require_source() / "CHANGELOG.md").read_text(encoding="utf-8")
     assert f"## [{dmeda_ctrl.__version__}]" in changelog
+
+
+@needs_source
+def test_ci_scripts_name_only_existing_test_files() -> None:
+    """A renamed test module must not silently break a CI job that lists files by name."""
+    import re
+
+    assert SOURCE is not None
+    for script in sorted((SOURCE / ".ci").iterdir()):
+        if not script.is_file():
+            continue
+        for name in re.findall(r"\btests/[\w/]+\.py\b", script.read_text(encoding="utf-8")):
+            assert (SOURCE / name).is_file(), f"{script.name} names {name}, which does not exist"
