@@ -1,0 +1,129 @@
+"""Tests written against mutants that survived the rest of the suite (docs/testing.rst).
+
+Each test names the mutant it kills; the mutation runner is ``.ci/mutation``.
+"""
+
+from __future__ import annotations
+
+import errno
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from dmeda_ctrl.analysis.loops import loop_analysis
+from dmeda_ctrl.analysis.observer import analyse_observer
+from dmeda_ctrl.errors import OutputWriteError
+from dmeda_ctrl.io import atomic_path, atomic_write_bytes, atomic_write_text
+from dmeda_ctrl.models.eso import ESOGains
+
+MINUS_3DB = 10.0 ** (-3.0 / 20.0)
+
+
+# --------------------------------------------------------------------------- atomic writes
+def _failing_write_bytes(monkeypatch: pytest.MonkeyPatch, fraction: float = 0.5) -> list[Path]:
+    """Make ``Path.write_bytes`` write *fraction* of the data, then fail with ENOSPC.
+
+    Returns the list of paths it was called on.
+    """
+    calls: list[Path] = []
+
+    def write_bytes(self: Path, data: bytes) -> int:
+        calls.append(self)
+        with open(self, "wb") as f:
+            f.write(data[: int(len(data) * fraction)])
+        raise OSError(errno.ENOSPC, "No space left on device", str(self))
+
+    monkeypatch.setattr(Path, "write_bytes", write_bytes)
+    return calls
+
+
+def test_write_failing_part_way_keeps_the_old_file_and_leaves_no_temp(tmp_path, monkeypatch):
+    """Kills "write the target directly" in atomic_write_bytes: a disk-full error half-way
+    through the write leaves the previous content whole and no temporary beside it."""
+    target = tmp_path / "table.csv"
+    target.write_text("old content\n")
+    calls = _failing_write_bytes(monkeypatch)
+    with pytest.raises(OutputWriteError, match=r"cannot write '.*table\.csv': No space left on device"):
+        atomic_write_text(target, "new content\n" * 1000)
+    monkeypatch.undo()
+    assert calls and all(c != target for c in calls)  # the bytes went to a temporary
+    assert target.read_text() == "old content\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["table.csv"]
+
+
+def test_new_file_failing_part_way_leaves_nothing(tmp_path, monkeypatch):
+    """No half-written file appears where none existed (nor the folder made for it)."""
+    target = tmp_path / "sub" / "fig.png"
+    _failing_write_bytes(monkeypatch, fraction=0.9)
+    with pytest.raises(OutputWriteError, match="No space left"):
+        atomic_write_bytes(target, b"\x89PNG" + bytes(4096))
+    monkeypatch.undo()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_atomic_path_yields_a_temporary_and_renames_it_at_the_end(tmp_path):
+    """Kills ``atomic_path`` yielding the target itself: inside the block the target still
+    has its old content; the new content appears only when the block succeeds."""
+    target = tmp_path / "x.json"
+    target.write_text("old")
+    with atomic_path(target) as tmp:
+        assert tmp != target and tmp.parent == target.parent
+        tmp.write_text("new, half")
+        assert target.read_text() == "old"
+        tmp.write_text("new")
+    assert target.read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.json"]
+
+
+# --------------------------------------------------------------------------- bandwidths
+@pytest.fixture(scope="module")
+def loops():
+    return loop_analysis(eso=ESOGains.from_bandwidth(20.0))
+
+
+def _level_crossing(g, level: float, lo: float, hi: float) -> float:
+    """First frequency in [lo, hi] where |g(jω)| crosses *level*, by bisection on a log grid."""
+    w = np.logspace(math.log10(lo), math.log10(hi), 4000)
+    mag = np.abs(np.asarray(g(1j * w)).ravel())
+    k = int(np.flatnonzero(np.diff(np.sign(mag - level)) != 0)[0])
+
+    def f(x: float) -> float:
+        return abs(complex(np.squeeze(g(1j * x)))) - level
+
+    return brentq(f, w[k], w[k + 1], xtol=1e-14, rtol=1e-13)
+
+
+def test_loop_bandwidth_is_the_minus_3db_point_of_t(loops):
+    """Kills the −2 dB (or any other level) bandwidth of T in analysis.loops:
+    |T(j·ω_b)| = 10^(−3/20)·|T(0)| to 1e-9, and ω_b is the first such crossing (bisection on
+    |T(jω)| from python-control's frequency response, to 1e-8 relative)."""
+    for c in loops.channels:
+        dc = abs(complex(np.squeeze(c.T(0j))))
+        assert dc == pytest.approx(1.0, rel=1e-9)  # integral action: T(0) = 1
+        bw = c.bandwidth_rad_s
+        assert abs(complex(np.squeeze(c.T(1j * bw)))) == pytest.approx(MINUS_3DB * dc, rel=1e-9)
+        assert bw == pytest.approx(_level_crossing(c.T, MINUS_3DB * dc, 1e-3, 1e5), rel=1e-8)
+
+
+def test_sensitivity_bandwidth_is_where_s_first_reaches_1_over_sqrt2(loops):
+    """Kills a changed level or a changed direction in ``_crossing_bandwidth``: |S(j·ω_s)| =
+    1/√2 to 1e-5 (log-log interpolation on the 3000-point grid) and ω_s is the first rising
+    crossing found by bisection, to 1e-5 relative."""
+    level = 1.0 / math.sqrt(2.0)
+    for c in loops.channels:
+        ws = c.sensitivity_bandwidth_rad_s
+        assert abs(complex(np.squeeze(c.S(1j * ws)))) == pytest.approx(level, rel=1e-5)
+        assert ws == pytest.approx(_level_crossing(c.S, level, 1e-3, 1e5), rel=1e-5)
+        below = np.logspace(-3, math.log10(ws) - 0.01, 200)
+        assert np.all(np.abs(np.asarray(c.S(1j * below)).ravel()) < level)
+
+
+@pytest.mark.parametrize("beta1,beta2", [(160.0, 110.0), (40.0, 400.0), (2.0, 100.0)])
+def test_disturbance_bandwidth_is_the_minus_3db_point(beta1, beta2):
+    """The ESO's disturbance bandwidth: |β2/(β2 − ω² + jβ1ω)| = 10^(−3/20) at ω_b, evaluated
+    here by hand (not through the module's transfer function), to 1e-9."""
+    wb = analyse_observer(ESOGains(beta1, beta2)).disturbance_bandwidth_rad_s
+    assert abs(beta2 / complex(beta2 - wb**2, beta1 * wb)) == pytest.approx(MINUS_3DB, rel=1e-9)
