@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import errno
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -15,8 +16,8 @@ from scipy.optimize import brentq
 
 from dmeda_ctrl.analysis.loops import loop_analysis
 from dmeda_ctrl.analysis.observer import analyse_observer
-from dmeda_ctrl.errors import OutputWriteError
-from dmeda_ctrl.io import atomic_path, atomic_write_bytes, atomic_write_text
+from dmeda_ctrl.errors import OutputPathError, OutputWriteError
+from dmeda_ctrl.io import OutputFiles, atomic_path, atomic_write_bytes, atomic_write_text, check_output_file
 from dmeda_ctrl.models.eso import ESOGains
 
 MINUS_3DB = 10.0 ** (-3.0 / 20.0)
@@ -76,6 +77,127 @@ def test_atomic_path_yields_a_temporary_and_renames_it_at_the_end(tmp_path):
         tmp.write_text("new")
     assert target.read_text() == "new"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.json"]
+
+
+def test_atomic_write_returns_the_target_and_passes_foreign_os_errors_through(tmp_path):
+    """The return value is the target; an OSError about another file raised inside the block
+    is not turned into an error about the target (it propagates as it is)."""
+    assert atomic_write_bytes(tmp_path / "a.bin", b"x") == tmp_path / "a.bin"
+    assert atomic_write_text(str(tmp_path / "b.txt"), "x") == tmp_path / "b.txt"
+    foreign = OSError(errno.ENOSPC, "No space left on device", "/elsewhere/input.csv")
+    with pytest.raises(OSError) as info, atomic_path(tmp_path / "c.txt") as tmp:
+        tmp.write_text("half")
+        raise foreign
+    assert info.value is foreign
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.bin", "b.txt"]
+
+
+# --------------------------------------------------------------------------- output files
+def test_output_may_not_be_an_input_through_a_dangling_link_or_a_hard_link(tmp_path):
+    """``_same_file``: the same path (even a dangling symbolic link, which samefile cannot
+    compare) and a hard link to the input are refused; a different file is accepted."""
+    data = tmp_path / "data.csv"
+    data.write_text("1,2\n")
+    dangling = tmp_path / "gone.csv"
+    dangling.symlink_to(tmp_path / "missing.csv")
+    with pytest.raises(OutputPathError, match="is the input --reference"):
+        check_output_file(dangling, "--csv", {"--reference": dangling})
+    hard = tmp_path / "hard.csv"
+    os.link(data, hard)
+    with pytest.raises(OutputPathError, match="is the input --config"):
+        check_output_file(hard, "--csv", {"--config": data})
+    other = tmp_path / "out.csv"
+    assert check_output_file(other, "--csv", {"--config": data}) == other  # new file
+    other.write_text("old")
+    assert check_output_file(other, "--csv", {"--config": data}) == other  # existing other file
+
+
+def test_output_below_a_dangling_link_or_with_a_too_long_name_is_refused(tmp_path):
+    link = tmp_path / "lnk"
+    link.symlink_to(tmp_path / "nowhere")
+    with pytest.raises(OutputPathError, match=r"--plot '.*lnk/p\.png': '.*lnk' is not a folder"):
+        check_output_file(link / "p.png", "--plot")
+    with pytest.raises(OutputPathError, match="--csv '.*': File name too long"):
+        check_output_file(tmp_path / ("x" * 300), "--csv")
+
+
+def _fail_rename_onto(monkeypatch: pytest.MonkeyPatch, victim: Path) -> None:
+    """``os.replace(temporary, victim)`` fails with EIO; every other rename works."""
+    real = os.replace
+
+    def replace(src, dst, **kw):
+        if Path(dst) == victim and ".dmeda-tmp-" in os.fspath(src):
+            raise OSError(errno.EIO, "Input/output error", os.fspath(src))
+        return real(src, dst, **kw)
+
+    monkeypatch.setattr(os, "replace", replace)
+
+
+def test_commit_failing_after_the_backup_restores_every_file(tmp_path, monkeypatch):
+    """A rename failing after the old file was moved aside: the old file comes back, an
+    output committed before it is undone (restored, or removed if it was new), nothing else
+    is left in the folder."""
+    a, b, c = tmp_path / "a.txt", tmp_path / "b.txt", tmp_path / "c.txt"
+    a.write_text("old a")
+    c.write_text("old c")
+    _fail_rename_onto(monkeypatch, c)
+    with (
+        pytest.raises(OutputWriteError, match=r"cannot write '.*c\.txt': Input/output error"),
+        OutputFiles({"--a": a, "--b": b, "--c": c}),
+    ):
+        for path in (a, b, c):
+            atomic_write_text(path, "new")
+    assert a.read_text() == "old a" and c.read_text() == "old c"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "c.txt"]
+
+
+def test_output_files_commit_returns_the_written_files_once(tmp_path):
+    a, b = tmp_path / "a.txt", tmp_path / "b.txt"
+    files = OutputFiles({"--a": a, "--b": b})
+    with files:
+        atomic_write_text(b, "b")
+    assert b.read_text() == "b" and not a.exists()
+    assert files.commit() == []  # closed: a second commit does nothing
+    files = OutputFiles({"--a": a})
+    with files:
+        atomic_write_text(a, "a")
+        assert files.commit() == [a]  # written now, inside the block
+        assert a.read_text() == "a"
+
+
+def test_stage_refuses_undeclared_or_closed_outputs_and_names_the_target(tmp_path, monkeypatch):
+    a = tmp_path / "a.txt"
+    with OutputFiles({"--a": a}) as files:
+        with (
+            pytest.raises(OutputPathError, match="is not an output of this command"),
+            files.stage(tmp_path / "b"),
+        ):
+            pass
+        calls = _failing_write_bytes(monkeypatch)
+        with pytest.raises(OutputWriteError) as info:
+            atomic_write_text(a, "new")
+        monkeypatch.undo()
+        assert calls and ".dmeda-tmp-" in calls[0].name  # the staged temporary got the bytes
+        assert "a.txt" in str(info.value) and "dmeda-tmp" not in str(info.value)
+    with pytest.raises(OutputPathError, match="is not an output"), files.stage(a):
+        pass
+    files.rollback()
+    assert files.commit() == []
+
+
+def test_transaction_ends_with_its_block(tmp_path):
+    """After the ``with`` block, a write to a former output goes straight to its file."""
+    a = tmp_path / "a.txt"
+    with OutputFiles({"--a": a}):
+        atomic_write_text(a, "staged")
+        assert not a.exists()
+    atomic_write_text(a, "direct")
+    assert a.read_text() == "direct"
+    with pytest.raises(RuntimeError, match="boom"), OutputFiles({"--a": a}):
+        raise RuntimeError("boom")
+    atomic_write_text(a, "direct again")
+    assert a.read_text() == "direct again"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]
 
 
 # --------------------------------------------------------------------------- bandwidths
