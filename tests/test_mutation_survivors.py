@@ -10,15 +10,19 @@ import math
 import os
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 from scipy.optimize import brentq
 
 from dmeda_ctrl.analysis.loops import loop_analysis
 from dmeda_ctrl.analysis.observer import analyse_observer
+from dmeda_ctrl.config import KinematicGains
 from dmeda_ctrl.errors import OutputPathError, OutputWriteError
 from dmeda_ctrl.io import OutputFiles, atomic_path, atomic_write_bytes, atomic_write_text, check_output_file
 from dmeda_ctrl.models.eso import ESOGains
+from dmeda_ctrl.models.kinematic import kinematic_model, reference_rate, wrap_angle
+from dmeda_ctrl.models.reference import circle_reference
 
 MINUS_3DB = 10.0 ** (-3.0 / 20.0)
 
@@ -249,3 +253,63 @@ def test_disturbance_bandwidth_is_the_minus_3db_point(beta1, beta2):
     here by hand (not through the module's transfer function), to 1e-9."""
     wb = analyse_observer(ESOGains(beta1, beta2)).disturbance_bandwidth_rad_s
     assert abs(beta2 / complex(beta2 - wb**2, beta1 * wb)) == pytest.approx(MINUS_3DB, rel=1e-9)
+
+
+# --------------------------------------------------------------------------- kinematic law
+def _wrap(a: float) -> float:
+    """(−π, π] by hand."""
+    w = math.fmod(a + math.pi, 2.0 * math.pi)
+    w = w + 2.0 * math.pi if w <= 0.0 else w
+    return w - math.pi
+
+
+def test_wrap_angle_maps_both_ends_to_pi():
+    """(−π, π]: −π and π (and their 2π shifts) give +π; just above −π stays."""
+    got = wrap_angle(np.array([-math.pi, math.pi, 3 * math.pi, -3 * math.pi, -math.pi + 1e-9]))
+    np.testing.assert_allclose(got, [math.pi] * 4 + [-math.pi + 1e-9], rtol=0, atol=1e-12)
+
+
+def test_tracking_errors_and_kanayama_law_match_a_hand_evaluation():
+    """Kills the sign and operator mutants of tracking_errors and kinematic_law, which the
+    Jacobian tests (CasADi vs finite differences of the same formula) cannot see: random
+    poses and references against the formulas written out here with math, to 1e-12.
+
+    e = R(θ)ᵀ (p_r − p), e_θ = wrap(θ_r − θ);  v_c = v_r cos e_θ + k_x e_x,
+    ω_c = ω_r + v_r (k_y e_y + k_θ sin e_θ), with distinct gains so swaps show.
+    """
+    kx, ky, kth = 1.3, 7.0, 2.2
+    kin = kinematic_model(KinematicGains(kx=kx, ky=ky, ktheta=kth))
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        x, y, th = rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-7, 7)
+        xr, yr, thr = rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-7, 7)
+        vr, wr = rng.uniform(-1, 1), rng.uniform(-1, 1)
+        ref = [xr, yr, thr, vr, wr, rng.normal(), rng.normal()]
+        c, s = math.cos(th), math.sin(th)
+        ex, ey = c * (xr - x) + s * (yr - y), -s * (xr - x) + c * (yr - y)
+        eth = _wrap(thr - th)
+        e = np.asarray(kin.errors([x, y, th], ref)).ravel()
+        np.testing.assert_allclose(e, [ex, ey, eth], rtol=0, atol=1e-12)
+        vc = kin.command([x, y, th], ref)
+        expected = [vr * math.cos(eth) + kx * ex, wr + vr * (ky * ey + kth * math.sin(eth))]
+        np.testing.assert_allclose(vc, expected, rtol=0, atol=1e-12)
+
+
+def test_reference_rate_is_the_derivative_of_a_consistent_reference():
+    """ṙef of a circle (a kinematically consistent reference) against central differences of
+    the sampled reference, h = 1e-5, to 1e-8; numeric (DM) input gives a DM with zeros in the
+    last two entries."""
+    ref = circle_reference(radius=1.5, speed=0.7)
+    h = 1e-5
+    for t in (0.3, 2.0, 5.5):
+        r0 = ref.evaluate(t)
+        rate = reference_rate(ca.DM(r0))
+        assert isinstance(rate, ca.DM) and rate.shape == (7, 1)
+        numeric = (ref.evaluate(t + h) - ref.evaluate(t - h)) / (2 * h)
+        np.testing.assert_allclose(np.asarray(rate).ravel()[:5], numeric[:5], rtol=0, atol=1e-8)
+        np.testing.assert_array_equal(np.asarray(rate).ravel()[5:], [0.0, 0.0])
+    sym = ca.SX.sym("r", 7)
+    f = ca.Function("rate", [sym], [reference_rate(sym)])
+    r = np.array([0.1, -0.2, 0.7, 0.5, -0.3, 0.25, 0.125])
+    expected = [0.5 * math.cos(0.7), 0.5 * math.sin(0.7), -0.3, 0.25, 0.125, 0.0, 0.0]
+    np.testing.assert_allclose(np.asarray(f(r)).ravel(), expected, rtol=0, atol=1e-15)
