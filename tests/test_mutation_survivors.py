@@ -313,3 +313,8 @@ def test_reference_rate_is_the_derivative_of_a_consistent_reference():
     r = np.array([0.1, -0.2, 0.7, 0.5, -0.3, 0.25, 0.125])
     expected = [0.5 * math.cos(0.7), 0.5 * math.sin(0.7), -0.3, 0.25, 0.125, 0.0, 0.0]
     np.testing.assert_allclose(np.asarray(f(r)).ravel(), expected, rtol=0, atol=1e-15)
+
+
+def test_kinematic_model_refuses_other_gain_objects():
+    with pytest.raises(TypeError, match="gains must be KinematicGains, got dict"):
+        kinematic_model({"kx": 1.0})  # type: ignore[arg-type]
