@@ -189,6 +189,18 @@ def test_stage_refuses_undeclared_or_closed_outputs_and_names_the_target(tmp_pat
     assert files.commit() == []
 
 
+def test_foreign_os_error_in_a_staged_write_propagates_and_rolls_back(tmp_path):
+    """An OSError about another file inside a staged write is neither swallowed nor renamed,
+    and the output is not committed."""
+    a = tmp_path / "a.txt"
+    foreign = OSError(errno.EIO, "Input/output error", "/elsewhere/input.csv")
+    with pytest.raises(OSError) as info, OutputFiles({"--a": a}), atomic_path(a) as tmp:
+        tmp.write_text("half")
+        raise foreign
+    assert info.value is foreign
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_transaction_ends_with_its_block(tmp_path):
     """After the ``with`` block, a write to a former output goes straight to its file."""
     a = tmp_path / "a.txt"
