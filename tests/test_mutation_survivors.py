@@ -17,8 +17,19 @@ from scipy.optimize import brentq
 
 from dmeda_ctrl.analysis.loops import loop_analysis
 from dmeda_ctrl.analysis.observer import analyse_observer
-from dmeda_ctrl.config import KinematicGains
-from dmeda_ctrl.errors import OutputPathError, OutputWriteError
+from dmeda_ctrl.config import (
+    RECOMMENDED_ESO_BANDWIDTH,
+    ROBOT_PARAMETER_LAYOUT,
+    Config,
+    DynamicGains,
+    KinematicGains,
+    RobotParameters,
+    config_from_dict,
+    config_to_toml,
+    default_config,
+    load_config,
+)
+from dmeda_ctrl.errors import ConfigError, OutputPathError, OutputWriteError
 from dmeda_ctrl.io import OutputFiles, atomic_path, atomic_write_bytes, atomic_write_text, check_output_file
 from dmeda_ctrl.models.eso import ESOGains
 from dmeda_ctrl.models.kinematic import kinematic_model, reference_rate, wrap_angle
@@ -330,3 +341,83 @@ def test_reference_rate_is_the_derivative_of_a_consistent_reference():
 def test_kinematic_model_refuses_other_gain_objects():
     with pytest.raises(TypeError, match="gains must be KinematicGains, got dict"):
         kinematic_model({"kx": 1.0})  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------- configuration
+PAPER_ROBOT = [20.0, 0.8, 0.04, 0.25, 2.1, 1.4, 2.0, 5.0, 3.3, 4.5, 0.01, 0.0]
+
+
+def test_parameter_layout_defaults_and_names_agree_with_robot_parameters():
+    """The layout (plant FMU parameter defaults) and the dataclass carry the same paper values
+    in the same order; the vector round trip keeps every entry in its place."""
+    assert RobotParameters().as_vector() == PAPER_ROBOT
+    np.testing.assert_array_equal(ROBOT_PARAMETER_LAYOUT.defaults, PAPER_ROBOT)
+    assert ROBOT_PARAMETER_LAYOUT.names == RobotParameters.PARAMETER_NAMES
+    assert ROBOT_PARAMETER_LAYOUT.names[:4] == ("mass", "inertia", "wheel_radius", "track_width")
+    assert ROBOT_PARAMETER_LAYOUT.names[-2:] == ("friction_smoothing", "com_offset")
+    values = [21.0, 0.9, 0.05, 0.3, 1.1, 1.2, 1.3, 0.4, 0.5, 0.6, 0.02, 0.03]
+    robot = RobotParameters.from_vector(values)
+    assert robot.friction == (1.1, 1.2, 1.3) and robot.disturbance == (0.4, 0.5, 0.6)
+    assert robot.as_vector() == values
+    np.testing.assert_array_equal(robot.layout().defaults, values)
+    assert default_config() == Config() and default_config().robot == RobotParameters()
+
+
+def test_gain_defaults_follow_the_recommended_bandwidth():
+    """β1 = 2ω_o, β2 = ω_o² at ω_o = RECOMMENDED_ESO_BANDWIDTH (the observer study's choice,
+    checked against recommend_bandwidth() in tests/test_analysis_observer.py); δ = 0.01."""
+    w = RECOMMENDED_ESO_BANDWIDTH
+    assert ESOGains() == ESOGains(beta1=2.0 * w, beta2=w * w, alpha=1.0, delta=0.01)
+    assert (ESOGains().beta1, ESOGains().beta2) == (80.0, 1600.0)
+    assert ESOGains.from_bandwidth(7.0).delta == 0.01 and ESOGains.from_bandwidth(7.0).alpha == 1.0
+
+
+@pytest.mark.parametrize(
+    "make,match",
+    [
+        (lambda: KinematicGains(kx=0.0), "kx"),
+        (lambda: KinematicGains(ky=-1.0), "ky"),
+        (lambda: KinematicGains(ktheta=math.nan), "ktheta"),
+        (lambda: DynamicGains(kv=0.0), "kv"),
+        (lambda: DynamicGains(komega=-5.0), "komega"),
+        (lambda: ESOGains(beta1=-1.0), "beta1"),
+        (lambda: ESOGains(beta2=0.0), "beta2"),
+        (lambda: ESOGains(delta=0.0), "delta"),
+        (lambda: RobotParameters(com_offset=math.inf), "com_offset"),
+        (lambda: RobotParameters(mass=-2.0), "mass"),
+    ],
+)
+def test_every_gain_and_parameter_is_validated(make, match):
+    with pytest.raises(ConfigError, match=match):
+        make()
+
+
+def test_configuration_tables_must_be_tables():
+    with pytest.raises(ConfigError, match="configuration must be a table of sections"):
+        config_from_dict([("robot", {})])  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=r"\[robot\] must be a table, got list"):
+        config_from_dict({"robot": [1, 2]})
+
+
+def test_toml_values_of_every_kind_read_back_with_a_toml_parser():
+    """``_toml_value`` against the standard TOML parser: booleans, integers, floats, strings
+    with quotes and backslashes, lists."""
+    from dmeda_ctrl.config import _toml_value, tomllib
+
+    for value in (True, False, 3, -7, 2.5, 1e-12, 'a "quoted" \\ path', [1.0, 2.0], [True, 2, "x"]):
+        assert tomllib.loads(f"x = {_toml_value(value)}")["x"] == value
+
+
+def test_toml_text_is_one_table_per_section_with_blank_lines(tmp_path):
+    text = config_to_toml(Config())
+    assert text.count("\n\n[") == 3 and text.startswith("[robot]\n") and text.endswith("\n")
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    assert load_config(path) == Config()
+
+
+def test_deeply_nested_toml_is_a_config_error(tmp_path):
+    path = tmp_path / "deep.toml"
+    path.write_text("x = " + "[" * 50000 + "]" * 50000 + "\n")
+    with pytest.raises(ConfigError, match="deep.toml: invalid TOML: nested too deeply"):
+        load_config(path)
