@@ -16,7 +16,7 @@ import pytest
 from scipy.optimize import brentq
 
 from dmeda_ctrl.analysis.loops import loop_analysis
-from dmeda_ctrl.analysis.observer import analyse_observer
+from dmeda_ctrl.analysis.observer import analyse_observer, recommend_bandwidth
 from dmeda_ctrl.config import (
     RECOMMENDED_ESO_BANDWIDTH,
     ROBOT_PARAMETER_LAYOUT,
@@ -364,9 +364,10 @@ def test_parameter_layout_defaults_and_names_agree_with_robot_parameters():
 
 
 def test_gain_defaults_follow_the_recommended_bandwidth():
-    """β1 = 2ω_o, β2 = ω_o² at ω_o = RECOMMENDED_ESO_BANDWIDTH (the observer study's choice,
-    checked against recommend_bandwidth() in tests/test_analysis_observer.py); δ = 0.01."""
+    """β1 = 2ω_o, β2 = ω_o² at ω_o = RECOMMENDED_ESO_BANDWIDTH, which is what the observer
+    gain study (``recommend_bandwidth``, run here) recommends for the default robot; δ = 0.01."""
     w = RECOMMENDED_ESO_BANDWIDTH
+    assert recommend_bandwidth().bandwidth == w
     assert ESOGains() == ESOGains(beta1=2.0 * w, beta2=w * w, alpha=1.0, delta=0.01)
     assert (ESOGains().beta1, ESOGains().beta2) == (80.0, 1600.0)
     assert ESOGains.from_bandwidth(7.0).delta == 0.01 and ESOGains.from_bandwidth(7.0).alpha == 1.0
