@@ -29,9 +29,9 @@ from dmeda_ctrl.config import (
     default_config,
     load_config,
 )
-from dmeda_ctrl.errors import ConfigError, OutputPathError, OutputWriteError
+from dmeda_ctrl.errors import ConfigError, ModelError, OutputPathError, OutputWriteError
 from dmeda_ctrl.io import OutputFiles, atomic_path, atomic_write_bytes, atomic_write_text, check_output_file
-from dmeda_ctrl.models.eso import ESOGains
+from dmeda_ctrl.models.eso import MAX_ESO_ORDER, ESOGains, design_eso, eso_model, eso_rhs, fal
 from dmeda_ctrl.models.kinematic import kinematic_model, reference_rate, wrap_angle
 from dmeda_ctrl.models.reference import circle_reference
 
@@ -422,3 +422,41 @@ def test_deeply_nested_toml_is_a_config_error(tmp_path):
     path.write_text("x = " + "[" * 50000 + "]" * 50000 + "\n")
     with pytest.raises(ConfigError, match="deep.toml: invalid TOML: nested too deeply"):
         load_config(path)
+
+
+# --------------------------------------------------------------------------- ESO
+def test_fal_on_numbers_is_a_float_with_both_zones():
+    """fal(e) = |e|^α sign(e) outside the linear zone, e/δ^(1−α) inside, as Python floats."""
+    for e in (0.5, -0.5, 0.004, -0.004, 0.0):
+        got = fal(e, 0.5, 0.01)
+        assert type(got) is float
+        expected = math.copysign(abs(e) ** 0.5, e) if abs(e) > 0.01 else e / 0.01**0.5
+        assert got == pytest.approx(expected, rel=1e-15, abs=0.0)
+    assert fal(-0.3, 1.0, 0.01) == -0.3
+
+
+def test_eso_rhs_defaults_to_the_linear_observer_and_its_delta_is_0_01():
+    """ż against the two-channel formulas written out by hand (to 1e-12): linear by default,
+    and fal with δ = 0.01 when only α is given."""
+    z, y, u = [0.4, -0.2, 1.5, 0.3], [0.1, 0.05], [0.7, -0.4]
+    b1, b2 = 30.0, 200.0
+    e = [z[0] - y[0], z[1] - y[1]]
+    lin = [z[2] - b1 * e[0] + u[0], z[3] - b1 * e[1] + u[1], -b2 * e[0], -b2 * e[1]]
+    np.testing.assert_allclose(
+        np.asarray(ca.DM(eso_rhs(*map(ca.DM, (z, y, u)), b1, b2))).ravel(), lin, atol=1e-12
+    )
+    nl = lin[:2] + [-b2 * fal(e[0], 0.5, 0.01), -b2 * fal(e[1], 0.5, 0.01)]
+    got = eso_rhs(*map(ca.DM, (z, y, u)), b1, b2, alpha=0.5)
+    np.testing.assert_allclose(np.asarray(ca.DM(got)).ravel(), nl, atol=1e-12)
+
+
+def test_eso_model_initial_state_and_argument_checks():
+    model = eso_model()
+    assert model.n_states == 4
+    np.testing.assert_array_equal(model.x0(), np.zeros(4))
+    np.testing.assert_array_equal(model.x0((0.5, 0.1), (2.0, -1.0)), [0.5, 0.1, 2.0, -1.0])
+    with pytest.raises(TypeError, match="gains must be ESOGains, got tuple"):
+        eso_model((80.0, 1600.0))  # type: ignore[arg-type]
+    assert design_eso(MAX_ESO_ORDER, 1.0, bandwidth=2.0).order == MAX_ESO_ORDER == 8
+    with pytest.raises(ModelError, match="order"):
+        design_eso(MAX_ESO_ORDER + 1, 1.0, bandwidth=2.0)
