@@ -460,3 +460,31 @@ def test_eso_model_initial_state_and_argument_checks():
     assert design_eso(MAX_ESO_ORDER, 1.0, bandwidth=2.0).order == MAX_ESO_ORDER == 8
     with pytest.raises(ModelError, match="order"):
         design_eso(MAX_ESO_ORDER + 1, 1.0, bandwidth=2.0)
+
+
+def test_eso_design_initial_state_gains_and_conversion():
+    """x0 places y, its derivatives and f in their states; the order-2 design converts to
+    ESOGains (with the fal exponent of the last state) and nothing else does."""
+    d4 = design_eso(4, 2.0, bandwidth=3.0)
+    np.testing.assert_array_equal(d4.x0(), np.zeros(4))
+    np.testing.assert_array_equal(d4.x0(0.5, [0.1, 0.2, 9.9], disturbance=-1.5), [0.5, 0.1, 0.2, -1.5])
+    np.testing.assert_array_equal(d4.x0(0.5, [0.1]), [0.5, 0.1, 0.0, 0.0])
+    assert d4.gains == d4.beta == (12.0, 54.0, 108.0, 81.0)  # binomial: C(4, i) 3^i
+    with pytest.raises(ModelError, match="only an order-2 ESO"):
+        d4.to_gains()
+    d2 = design_eso(2, 1.0, bandwidth=10.0, nonlinear={"alpha": 0.7})
+    assert d2.to_gains() == ESOGains(beta1=20.0, beta2=100.0, alpha=0.7, delta=0.01)
+    with pytest.raises(ModelError, match="only an order-2 ESO"):
+        design_eso(2, 1.0, bandwidth=10.0, nonlinear={"alpha": [0.5, 0.5]}).to_gains()
+
+
+def test_nonlinear_eso_defaults_and_checks():
+    """nonlinear={} means α = 0.5 on the last state, δ = 0.01; α = 1 is allowed, 0 is not;
+    a non-mapping is refused."""
+    d = design_eso(3, 1.0, bandwidth=5.0, nonlinear={})
+    assert d.alpha == (1.0, 1.0, 0.5) and d.delta == 0.01
+    assert design_eso(3, 1.0, bandwidth=5.0, nonlinear={"alpha": 1.0}).alpha == (1.0, 1.0, 1.0)
+    with pytest.raises(ModelError, match=r"in \(0, 1\], got 0.0"):
+        design_eso(3, 1.0, bandwidth=5.0, nonlinear={"alpha": 0.0})
+    with pytest.raises(ModelError, match="nonlinear must be a mapping with 'alpha' and 'delta', got float"):
+        design_eso(3, 1.0, bandwidth=5.0, nonlinear=0.5)  # type: ignore[arg-type]
