@@ -467,7 +467,8 @@ def test_eso_design_initial_state_gains_and_conversion():
     ESOGains (with the fal exponent of the last state) and nothing else does."""
     d4 = design_eso(4, 2.0, bandwidth=3.0)
     np.testing.assert_array_equal(d4.x0(), np.zeros(4))
-    np.testing.assert_array_equal(d4.x0(0.5, [0.1, 0.2, 9.9], disturbance=-1.5), [0.5, 0.1, 0.2, -1.5])
+    extra = [0.1, 0.2, 9.9, 9.9, 9.9]  # only ẏ, ÿ have a state; the rest is ignored
+    np.testing.assert_array_equal(d4.x0(0.5, extra, disturbance=-1.5), [0.5, 0.1, 0.2, -1.5])
     np.testing.assert_array_equal(d4.x0(0.5, [0.1]), [0.5, 0.1, 0.0, 0.0])
     assert d4.gains == d4.beta == (12.0, 54.0, 108.0, 81.0)  # binomial: C(4, i) 3^i
     with pytest.raises(ModelError, match="only an order-2 ESO"):
