@@ -22,9 +22,23 @@ if os.environ.get("CI"):
     settings.load_profile("ci")
 
 REPO = Path(__file__).resolve().parents[1]
-#: Third-party benchmark data: $DMEDA_DATA/movingai, else ../shared/benchmarks/movingai
-#: beside the checkout (dmeda_ctrl.datasets); may be absent outside the dev setup.
-SHARED_BENCHMARKS = _datasets.movingai_dir()
+
+
+def _benchmarks_dir() -> Path | None:
+    """Third-party benchmark data: ``$DMEDA_DATA/movingai``, else ``../shared/benchmarks``.
+
+    ``dmeda_ctrl.datasets`` looks beside the checkout holding the package; an installed
+    wheel (``.ci/test``, ``.ci/min-versions``) has no checkout, so the source checkout named
+    by ``$DMEDA_SOURCE_ROOT`` is tried as well.  May be absent outside the dev setup.
+    """
+    found = _datasets.movingai_dir()
+    source = os.environ.get("DMEDA_SOURCE_ROOT")
+    if found is None and source:
+        found = Path(source).resolve().parent / "shared" / "benchmarks" / "movingai"
+    return found
+
+
+SHARED_BENCHMARKS = _benchmarks_dir()
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 
 
