@@ -18,7 +18,7 @@ closed_loop  plant + ESO + controllers assembled into named CasADi Functions
 simulate     compiled fixed-step RK4 and CVODES simulation, SimulationResult
 fixed_step   the cached compiled chunk simulator (states and outputs recorded per step)
 monitor      the divergence / validity monitor of every simulation path
-batch        many parameter sets of one closed loop (CasADi map over threads)
+batch        many parameter sets of one closed loop (groups of runs on worker threads)
 results      SimulationResult and its assembly (outputs, metrics, columns)
 run_metrics  tracking metrics accumulated chunk by chunk
 integrators  the one RK4 step (symbolic and numeric)

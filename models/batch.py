@@ -1,10 +1,16 @@
-"""Many runs of one closed loop with different parameters: CasADi ``map`` over threads.
+"""Many runs of one closed loop with different parameters, on worker threads.
 
 :func:`simulate_batch` integrates N parameter sets of one :class:`~.closed_loop.ClosedLoop`
 (an ``N × n_p`` array, or a sequence of ``{name: value}`` mappings by the loop's
 ``parameters`` layout) with the same compiled fixed-step chunk as
-:func:`~.simulate.simulate`, mapped over groups of runs (``Function.map(…, "thread")``) so
-the runs of a group share each call and the cores.  Memory stays bounded: a group holds
+:func:`~.simulate.simulate`, mapped over groups of runs (``Function.map(…, "serial")``: the
+runs of a group share each call).  ``threads`` worker threads take the groups from a common
+queue, each with its own buffers: the compiled chunk runs without the GIL (CasADi's
+``Function.buffer`` evaluation releases it), so one worker integrates while another feeds
+its samples to the monitors and metrics in Python — an overlap CasADi's own ``"thread"``
+map, which returns only when every run of the call is done, cannot give.  Each run's numbers
+depend only on its own parameters and seed, not on the thread or group that ran it.
+Memory stays bounded: a group holds
 one chunk of samples per run, every run keeps only its streaming metrics
 (:class:`~.run_metrics.MetricsAccumulator`), its divergence monitor and, if asked, a
 decimated trace of a few signals.  The states are bitwise those of single runs (same
@@ -18,7 +24,9 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,6 +45,9 @@ from .run_metrics import MetricsAccumulator
 from .simulate import check_run
 
 __all__ = ["BatchResult", "simulate_batch", "parameter_matrix", "METRIC_NAMES"]
+
+#: Default runs per group (per mapped call) of :func:`simulate_batch`.
+_RUNS_PER_CALL = 4
 
 #: Scalar metrics kept per run (the :class:`~.metrics.TrackingMetrics` fields that vary).
 METRIC_NAMES = tuple(
@@ -216,10 +227,10 @@ def _trace_columns(
 class _Group:
     """Buffers of one group of runs evaluated by one mapped chunk call."""
 
-    def __init__(self, sim: FixedStepSimulator, size: int, threads: int) -> None:
+    def __init__(self, sim: FixedStepSimulator, size: int) -> None:
         m = sim.steps_per_chunk
         self.sim, self.size, self.m = sim, size, m
-        self.fun = sim.mapped(size, threads)
+        self.fun = sim.mapped(size)
         self.x = np.zeros((size, sim.n_state))
         self.x_next = np.zeros((size, sim.n_state))
         self.p = np.zeros((size, self.fun.size1_in(2)))
@@ -336,7 +347,7 @@ def simulate_batch(
     monitor: bool | MonitorOptions = True,
     delay_method: str = "shift",
 ) -> BatchResult:
-    """Simulate *loop* once per parameter set (fixed-step RK4, runs mapped over threads).
+    """Simulate *loop* once per parameter set (fixed-step RK4, groups of runs on worker threads).
 
     Parameters
     ----------
@@ -360,9 +371,11 @@ def simulate_batch(
     trace_signals : sequence of str
         State or output names (or ``"position_error"``) to trace.
     threads : int, optional
-        Threads of the mapped chunk (default: the CPU count).
+        Worker threads, each running one group of runs at a time (default: the CPU count;
+        at most the number of groups).  The results do not depend on it.
     runs_per_call : int, optional
-        Runs per mapped call (default ``2 × threads``, at most N); memory grows with it.
+        Runs per group, i.e. per mapped call (default 4, fewer when N is small so that every
+        worker gets a group); memory grows with ``threads × runs_per_call``.
     monitor : bool or MonitorOptions
         Divergence monitor per run (default on).
     delay_method : {"shift", "pade"}
@@ -377,8 +390,10 @@ def simulate_batch(
     check_limit("batch", n, f"a batch of {n} runs")
     duration, dt, n_steps = check_run(duration, dt, "rk4", loop.options.delay)
     threads = require_int("threads", threads if threads is not None else (os.cpu_count() or 1), 1)
-    size = require_int("runs_per_call", runs_per_call if runs_per_call is not None else 2 * threads, 1)
-    size = min(size, n)
+    if runs_per_call is None:
+        size = max(1, min(_RUNS_PER_CALL, -(-n // threads)))
+    else:
+        size = min(require_int("runs_per_call", runs_per_call, 1), n)
     every = _check_traces(trace_every, n, n_steps)
     x0 = _initial(loop, x0, initial_offset)
     opts = MonitorOptions() if monitor is True else (monitor or None)
@@ -392,15 +407,42 @@ def simulate_batch(
         "every": every,
         "traces": _trace_columns(loop, sim, trace_signals) if every else {},
     }
-    group = _Group(sim, size, threads)
-    finished: list[_Run] = []
-    for start in range(0, n, size):
-        finished += _run_group(
-            loop, sim, group, list(range(start, min(start + size, n))), params, n_steps, settings
-        )
+    groups = [list(range(start, min(start + size, n))) for start in range(0, n, size)]
+    workers = min(threads, len(groups))
+    finished = _run_groups(loop, sim, groups, size, workers, params, n_steps, settings)
     return _collect(
-        loop, params, finished, n_steps, dt, settings, {"threads": threads, "runs_per_call": size}
+        loop, params, finished, n_steps, dt, settings, {"threads": workers, "runs_per_call": size}
     )
+
+
+def _run_groups(
+    loop: ClosedLoop,
+    sim: FixedStepSimulator,
+    groups: list[list[int]],
+    size: int,
+    workers: int,
+    params: np.ndarray,
+    n_steps: int,
+    settings: dict[str, Any],
+) -> list[_Run]:
+    """Every group of runs, on *workers* threads taking groups from one queue (own buffers)."""
+    pending = iter(groups)
+    lock = threading.Lock()
+
+    def work() -> list[_Run]:
+        group, done = _Group(sim, size), []
+        while True:
+            with lock:
+                index = next(pending, None)
+            if index is None:
+                return done
+            done += _run_group(loop, sim, group, index, params, n_steps, settings)
+
+    if workers <= 1:
+        return work()
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="dmeda-batch") as pool:
+        futures = [pool.submit(work) for _ in range(workers)]
+        return [run for f in futures for run in f.result()]
 
 
 def _run_group(

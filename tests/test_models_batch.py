@@ -70,6 +70,29 @@ def test_a_diverged_run_is_marked_and_the_others_go_on():
     assert rows[1]["diverged"] and rows[2]["mass"] == 25.0
 
 
+def test_results_do_not_depend_on_threads_or_groups():
+    """Worker threads take groups from a queue: each run's numbers are bitwise the same for
+    any thread count and group size, a diverged run included (it ends its group early)."""
+    loop = closed_loop(reference="line", options=ClosedLoopOptions(noise=0.05))
+    sets = [{}, {"kv": 3000.0, "komega": 3000.0}, {"mass": 25.0}, {"kv": 30.0}, {"mass": 18.0}]
+    runs = {
+        (threads, size): simulate_batch(
+            loop, sets, 2.0, 1e-3, seeds=7, trace_every=100, threads=threads, runs_per_call=size
+        )
+        for threads, size in ((1, 5), (1, 1), (2, 1), (2, 2), (3, 2))
+    }
+    first = runs[(1, 5)]
+    assert first.diverged.tolist() == [False, True, False, False, False]
+    for (threads, size), batch in runs.items():
+        assert batch.meta["threads"] == min(threads, -(-5 // size)), (threads, size)
+        np.testing.assert_array_equal(batch.diverged, first.diverged)
+        assert batch.reasons == first.reasons
+        for name in METRIC_NAMES:
+            np.testing.assert_array_equal(batch.metrics[name], first.metrics[name], err_msg=name)
+        for name, trace in first.traces.items():
+            np.testing.assert_array_equal(batch.traces[name], trace, err_msg=name)
+
+
 @pytest.mark.parametrize(
     "parameters, kwargs, error, match",
     [
