@@ -10,7 +10,7 @@ Tracking errors in the robot frame::
 
     e_x =  cos θ (x_r − x) + sin θ (y_r − y)
     e_y = −sin θ (x_r − x) + cos θ (y_r − y)
-    e_θ = wrap(θ_r − θ)                       wrap to (−π, π] via atan2(sin, cos)
+    e_θ = wrap(θ_r − θ)                       wrap to (−π, π] (a floor, no trigonometry)
 
 Velocity command::
 
@@ -75,12 +75,14 @@ def wrap_angle(a: Any) -> Any:
     Returns
     -------
     casadi expression or ndarray
-        CasADi input: ``atan2(sin a, cos a)`` (smooth, for symbolic models); numeric input:
-        ``mod(a + π, 2π) − π`` with −π mapped to π (exact on the interval's ends).
+        CasADi input: ``a + 2π·floor((π − a)/(2π))`` (derivative 1 away from the jumps, as
+        ``atan2(sin a, cos a)``, but a floor instead of three transcendental calls in every
+        recorded step of the compiled simulator); numeric input: ``mod(a + π, 2π) − π`` with −π
+        mapped to π (exact on the interval's ends).
     """
     if isinstance(a, (ca.SX, ca.MX, ca.DM)):
         sym: Any = a  # one of the three: CasADi's stubs do not type the union
-        return ca.atan2(ca.sin(sym), ca.cos(sym))
+        return sym + 2.0 * np.pi * ca.floor((np.pi - sym) / (2.0 * np.pi))
     arr = np.asarray(a, dtype=float)
     wrapped = np.mod(arr + np.pi, 2.0 * np.pi) - np.pi
     return np.where(wrapped == -np.pi, np.pi, wrapped)

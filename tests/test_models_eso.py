@@ -116,6 +116,22 @@ def test_wrap_angle():
     assert e[2] == pytest.approx(0.3, abs=1e-12)
 
 
+def test_symbolic_wrap_equals_the_numeric_one_and_has_slope_one():
+    """The CasADi wrap (a floor) against the NumPy one on (−π, π] (both ends, many turns, 1e-12)
+    and against atan2(sin a, cos a) away from the cut; its derivative is 1 (as the identity)."""
+    a = ca.SX.sym("a")
+    f = ca.Function("wrap", [a], [wrap_angle(a), ca.jacobian(wrap_angle(a), a)])
+    angles = np.concatenate(
+        [[-math.pi, math.pi, 3 * math.pi, -3 * math.pi, 0.0, -1e-12], np.linspace(-20.0, 20.0, 4001)]
+    )
+    got, slope = (np.asarray(v).ravel() for v in f(angles[None, :]))
+    np.testing.assert_allclose(got, wrap_angle(angles), rtol=0, atol=1e-12)
+    assert ((got > -math.pi) & (got <= math.pi)).all()
+    inside = np.abs(np.abs(got) - math.pi) > 1e-9
+    np.testing.assert_allclose(got[inside], np.arctan2(np.sin(angles), np.cos(angles))[inside], atol=1e-12)
+    np.testing.assert_array_equal(slope, 1.0)
+
+
 def test_kinematic_law_values_and_sign():
     kin = kinematic_model(KinematicGains())
     # robot 0.1 m to the right of a +x line reference: e_y > 0, turns left (ω_c > 0)
