@@ -18,6 +18,8 @@ seconds at ``dt`` and times, in one process:
 
 Timings are wall-clock minima over ``repeats`` runs (CPU minima beside the main ones) and
 depend on the machine load: on a shared machine compare the ratios, not the absolute values.
+The layers of item 2–4 are timed in turn within every repeat (interleaved), so a drift of
+the machine's speed during the benchmark does not favour one of them.
 """
 
 from __future__ import annotations
@@ -126,15 +128,20 @@ def numpy_closed_loop_rhs(t: float, s: np.ndarray, c: PaperLoopConstants) -> np.
     )
 
 
-def _best(fn: Callable[[], Any], repeats: int) -> tuple[float, Any, float]:
-    """Minimum wall time, last result and minimum CPU (process) time over *repeats* calls."""
-    best, best_cpu, out = math.inf, math.inf, None
+def _interleaved(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[str, tuple[float, Any, float]]:
+    """Minimum wall time, last result and minimum CPU (process) time of each callable over
+    *repeats* rounds; every round calls them in turn (A B C, A B C, ...), so a machine whose
+    speed drifts (a shared one) slows them alike and their ratios stay fair."""
+    best = {name: [math.inf, None, math.inf] for name in fns}
     for _ in range(max(1, repeats)):
-        start, cpu = time.perf_counter(), time.process_time()
-        out = fn()
-        best = min(best, time.perf_counter() - start)
-        best_cpu = min(best_cpu, time.process_time() - cpu)
-    return best, out, best_cpu
+        for name, fn in fns.items():
+            start, cpu = time.perf_counter(), time.process_time()
+            out = fn()
+            entry = best[name]
+            entry[0] = min(entry[0], time.perf_counter() - start)
+            entry[1] = out
+            entry[2] = min(entry[2], time.process_time() - cpu)
+    return {name: (b[0], b[1], b[2]) for name, b in best.items()}
 
 
 def _plain_chunk(loop: Any, dt: float, m: int) -> Any:
@@ -187,11 +194,20 @@ def _simulation_times(loop: Any, duration: float, dt: float, repeats: int) -> di
     x0, p = loop.x0(), loop.p0
     n_steps = int(round(duration / dt))
     plain = _plain_chunk(loop, dt, sim.steps_per_chunk)
-    integ_s, states, integ_cpu = _best(lambda: _run_plain(plain, x0, p, n_steps, dt), repeats)
     start = initial_state(loop, sim, x0, p)
-    rec_s, _, rec_cpu = _best(lambda: integrate(sim, start, p, n_steps + 1, loop.t0), repeats)
-    nomon_s, _, nomon_cpu = _best(lambda: simulate(loop, duration, dt=dt, monitor=False), repeats)
-    sim_s, res, sim_cpu = _best(lambda: simulate(loop, duration, dt=dt), repeats)
+    timed = _interleaved(
+        {
+            "integration": lambda: _run_plain(plain, x0, p, n_steps, dt),
+            "recording": lambda: integrate(sim, start, p, n_steps + 1, loop.t0),
+            "no_monitor": lambda: simulate(loop, duration, dt=dt, monitor=False),
+            "simulate": lambda: simulate(loop, duration, dt=dt),
+        },
+        repeats,
+    )
+    integ_s, states, integ_cpu = timed["integration"]
+    rec_s, _, rec_cpu = timed["recording"]
+    nomon_s, _, nomon_cpu = timed["no_monitor"]
+    sim_s, res, sim_cpu = timed["simulate"]
     mon = res.meta["monitor"]
     return {
         "states": states,
@@ -235,17 +251,23 @@ def _track_times(duration: float) -> dict[str, Any]:
     return out
 
 
-def _batch_times(loop: Any, duration: float, dt: float, runs: int, single_s: float) -> dict[str, Any]:
-    """simulate_batch runs per second with 1 and 2 threads against single simulate calls."""
+def _batch_times(loop: Any, duration: float, dt: float, runs: int) -> dict[str, Any]:
+    """simulate_batch runs per second with 1 and 2 threads against single simulate calls
+    (interleaved: single run, batch with 1 thread, batch with 2 threads in every round)."""
     p = np.tile(loop.p0, (runs, 1))
     p[:, loop.parameters.index("mass")] *= np.linspace(0.9, 1.1, runs)
+    timed = _interleaved(
+        {
+            "single": lambda: simulate(loop, duration, dt=dt),
+            "batch_1": lambda: simulate_batch(loop, p, duration, dt, threads=1),
+            "batch_2": lambda: simulate_batch(loop, p, duration, dt, threads=2),
+        },
+        3,
+    )
+    single_s = timed["single"][0]
     out: dict[str, Any] = {"batch_runs": runs, "single_runs_per_s": 1.0 / single_s}
     for threads in (1, 2):
-
-        def batch(n: int = threads) -> Any:
-            return simulate_batch(loop, p, duration, dt, threads=n)
-
-        wall, _, _ = _best(batch, 2)
+        wall = timed[f"batch_{threads}"][0]
         out[f"batch_{threads}_thread_runs_per_s"] = runs / wall
         out[f"batch_{threads}_thread_runs_per_s_per_core"] = runs / wall / threads
     out["batch_2_threads_over_single"] = out["batch_2_thread_runs_per_s"] * single_s
@@ -354,7 +376,7 @@ def speed_benchmark(
     if track_duration > 0:
         out.update(_track_times(60.0 if quick else track_duration))
     if batch_runs > 0:
-        out.update(_batch_times(loop, duration, dt, 4 if quick else batch_runs, sim["simulate_s"]))
+        out.update(_batch_times(loop, duration, dt, 4 if quick else batch_runs))
     out.update(_references(loop, config, duration, dt, quick, states, sim["integration_s"]))
     out["casadi_version"] = str(getattr(ca, "__version__", "unknown"))
     out["note"] = (
