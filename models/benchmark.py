@@ -251,6 +251,17 @@ def _track_times(duration: float) -> dict[str, Any]:
     return out
 
 
+def _track_bound(out: dict[str, Any]) -> None:
+    """The fastest ``dmeda track`` this machine allows: its start-up plus the integration alone
+    of the same simulated time, nothing else (``track_bound_realtime_factor``)."""
+    if "track_startup_wall_s" not in out or "track_duration_s" not in out:
+        return
+    T = out["track_duration_s"]
+    floor = out["track_startup_wall_s"] + out["integration_s"] * T / out["duration_s"]
+    out["track_bound_realtime_factor"] = T / floor
+    out["track_goal_attainable"] = bool(out["track_bound_realtime_factor"] >= 2000.0)
+
+
 def _batch_times(loop: Any, duration: float, dt: float, runs: int) -> dict[str, Any]:
     """simulate_batch runs per second with 1 and 2 threads against single simulate calls
     (interleaved: single run, batch with 1 thread, batch with 2 threads in every round)."""
@@ -375,6 +386,7 @@ def speed_benchmark(
     }
     if track_duration > 0:
         out.update(_track_times(60.0 if quick else track_duration))
+        _track_bound(out)
     if batch_runs > 0:
         out.update(_batch_times(loop, duration, dt, 4 if quick else batch_runs))
     out.update(_references(loop, config, duration, dt, quick, states, sim["integration_s"]))

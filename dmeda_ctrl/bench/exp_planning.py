@@ -208,6 +208,16 @@ def _speed_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
         )
     if "track_startup_wall_s" in data:
         rows.append(row("dmeda track start-up (0.1 s run)", data["track_startup_wall_s"], None))
+    if "track_bound_realtime_factor" in data:
+        rows.append(
+            {
+                "quantity": "dmeda track bound: start-up + integration alone",
+                "seconds": None,
+                "realtime_factor": data["track_bound_realtime_factor"],
+                "note": "the fastest end-to-end run this machine allows (goal 2000x "
+                + ("attainable)" if data["track_goal_attainable"] else "not attainable here)"),
+            }
+        )
     for threads in (1, 2):
         key = f"batch_{threads}_thread_runs_per_s"
         if key in data:
