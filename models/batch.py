@@ -430,7 +430,8 @@ def _run_groups(
     lock = threading.Lock()
 
     def work() -> list[_Run]:
-        group, done = _Group(sim, size), []
+        group = _Group(sim, size)
+        done: list[_Run] = []
         while True:
             with lock:
                 index = next(pending, None)

@@ -132,16 +132,16 @@ def _interleaved(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[str, t
     """Minimum wall time, last result and minimum CPU (process) time of each callable over
     *repeats* rounds; every round calls them in turn (A B C, A B C, ...), so a machine whose
     speed drifts (a shared one) slows them alike and their ratios stay fair."""
-    best = {name: [math.inf, None, math.inf] for name in fns}
+    wall = dict.fromkeys(fns, math.inf)
+    cpu_time = dict.fromkeys(fns, math.inf)
+    last: dict[str, Any] = dict.fromkeys(fns)
     for _ in range(max(1, repeats)):
         for name, fn in fns.items():
             start, cpu = time.perf_counter(), time.process_time()
-            out = fn()
-            entry = best[name]
-            entry[0] = min(entry[0], time.perf_counter() - start)
-            entry[1] = out
-            entry[2] = min(entry[2], time.process_time() - cpu)
-    return {name: (b[0], b[1], b[2]) for name, b in best.items()}
+            last[name] = fn()
+            wall[name] = min(wall[name], time.perf_counter() - start)
+            cpu_time[name] = min(cpu_time[name], time.process_time() - cpu)
+    return {name: (wall[name], last[name], cpu_time[name]) for name in fns}
 
 
 def _plain_chunk(loop: Any, dt: float, m: int) -> Any:
