@@ -26,7 +26,7 @@ import math
 import os
 import threading
 from collections.abc import Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -427,23 +427,31 @@ def _run_groups(
 ) -> list[_Run]:
     """Every group of runs, on *workers* threads taking groups from one queue (own buffers)."""
     pending = iter(groups)
-    lock = threading.Lock()
+    lock, stop = threading.Lock(), threading.Event()
 
     def work() -> list[_Run]:
         group = _Group(sim, size)
         done: list[_Run] = []
-        while True:
+        while not stop.is_set():
             with lock:
                 index = next(pending, None)
             if index is None:
-                return done
+                break
             done += _run_group(loop, sim, group, index, params, n_steps, settings)
+        return done
 
     if workers <= 1:
         return work()
     with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="dmeda-batch") as pool:
         futures = [pool.submit(work) for _ in range(workers)]
-        return [run for f in futures for run in f.result()]
+        try:
+            finished, _ = wait(futures, return_when=FIRST_EXCEPTION)
+            if any(f.exception() is not None for f in finished):
+                stop.set()  # a failed worker: the others stop after their current group
+            return [run for f in futures for run in f.result()]
+        except BaseException:  # Ctrl-C or SIGTERM while waiting: likewise
+            stop.set()
+            raise
 
 
 def _run_group(

@@ -7,6 +7,8 @@ states bitwise), the streaming metrics against :func:`tracking_metrics` on whole
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -112,6 +114,27 @@ def test_bad_batch_input(parameters, kwargs, error, match):
     loop = closed_loop(reference="line")
     with pytest.raises(error, match=match):
         simulate_batch(loop, parameters, kwargs.pop("duration", 1.0), **kwargs)
+
+
+def test_a_failing_worker_stops_the_others(monkeypatch):
+    """An exception in one worker (or Ctrl-C in the caller) reaches the caller, and the other
+    workers take no new group: 10 groups, the first fails, at most 3 are started."""
+    from dmeda_ctrl.models import batch as batch_module
+
+    started: list[list[int]] = []
+
+    def fake_group(loop, sim, group, index, params, n_steps, settings):
+        started.append(index)
+        if index == [0]:
+            raise MemoryError("worker failed")
+        time.sleep(0.2)
+        return []
+
+    monkeypatch.setattr(batch_module, "_run_group", fake_group)
+    loop = closed_loop(reference="line")
+    with pytest.raises(MemoryError, match="worker failed"):
+        simulate_batch(loop, np.tile(loop.p0, (10, 1)), 1.0, threads=2, runs_per_call=1)
+    assert [0] in started and len(started) <= 3, started
 
 
 def test_batch_limits(monkeypatch):
