@@ -47,7 +47,7 @@ from .simulate import check_run
 __all__ = ["BatchResult", "simulate_batch", "parameter_matrix", "METRIC_NAMES"]
 
 #: Default runs per group (per mapped call) of :func:`simulate_batch`.
-_RUNS_PER_CALL = 4
+_RUNS_PER_CALL = 2
 
 #: Scalar metrics kept per run (the :class:`~.metrics.TrackingMetrics` fields that vary).
 METRIC_NAMES = tuple(
@@ -374,7 +374,7 @@ def simulate_batch(
         Worker threads, each running one group of runs at a time (default: the CPU count;
         at most the number of groups).  The results do not depend on it.
     runs_per_call : int, optional
-        Runs per group, i.e. per mapped call (default 4, fewer when N is small so that every
+        Runs per group, i.e. per mapped call (default 2, fewer when N is small so that every
         worker gets a group); memory grows with ``threads × runs_per_call``.
     monitor : bool or MonitorOptions
         Divergence monitor per run (default on).
