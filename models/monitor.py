@@ -574,6 +574,7 @@ def divergence_monitor(
     -------
     DivergenceMonitor
     """
+    begin = time.perf_counter()
     o = options or MonitorOptions()
     x0 = loop.x0() if x0 is None else np.asarray(x0, dtype=float).ravel()
     p = loop.p0 if p is None else np.asarray(p, dtype=float).ravel()
@@ -600,6 +601,8 @@ def divergence_monitor(
     others = [i for i in range(len(names)) if i not in (ix, iy, ith, iv, iw)]
     fixed = method == "rk4" and dt is not None
     probe = probe_function(loop, float(dt), shift) if fixed and dt is not None else None
-    return DivergenceMonitor(
+    mon = DivergenceMonitor(
         bounds, (ix, iy), (iv, iw), others, loop.t0, duration, dt if fixed else None, method, probe, p, o
     )
+    mon.seconds += time.perf_counter() - begin  # the monitor's cost includes setting it up
+    return mon

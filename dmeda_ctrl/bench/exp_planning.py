@@ -194,7 +194,7 @@ def _speed_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
             data["simulate_s"],
             T,
             f"{data['simulate_over_integration']:.2f}x the integration (CPU); monitor {100 * data['monitor_share']:.1f} % (CPU), "
-            f"{100 * data['monitor_share_measured_inside']:.1f} % timed inside",
+            f"{100 * data['monitor_share_measured_inside']:.1f} % timed inside (set-up and checks)",
         ),
     ]
     if "track_wall_s" in data:
