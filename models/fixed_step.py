@@ -3,16 +3,21 @@
 Chunk
     One RK4 step Function of the closed loop (:func:`~.integrators.rk4_expr`, the one RK4
     of the toolbox), ``mapaccum``-ed over ``steps_per_chunk`` steps and compiled to native
-    code.  Each step also *records* sample k: the state ``x_k`` (with a shift-register
-    delay: the core states, and the delayed value applied during step k) and every
-    closed-loop output at ``(x_k, t_k)``, one record output per group of
+    code.  The chunk *records* sample k of every step: the state ``x_k`` (with a
+    shift-register delay: the core states, and the delayed value applied during step k) and
+    every closed-loop output at ``(x_k, t_k)``, one record output per group of
     :data:`~.closed_loop.CLOSED_LOOP_OUTPUTS` — except the groups that are copies of
     recorded values (the ESO estimate ``z2`` is a state; the applied torque equals the
     commanded one, or the shift register's applied value) or that no result uses (``dvc``);
-    :meth:`FixedStepSimulator.signals` adds those as views.  The outputs share their
-    subexpressions with the step's first RK4 stage (same point), so the whole result of a
-    run comes out of the compiled code and nothing is re-evaluated afterwards.  Row k of
-    each record is sample k; each group is its own contiguous array.
+    :meth:`FixedStepSimulator.signals` adds those as views.  The step itself has two
+    outputs, ``x_next`` and the recorded outputs stacked in one vector (every output of the
+    step costs a copy per step at each level of the ``mapaccum``, so one stacked output
+    instead of one per group saves about half of the recording's cost); the chunk takes the
+    states from the accumulated ``x_next`` of the step before and splits the stack into the
+    groups, once per chunk.  The outputs share their subexpressions with the step's first
+    RK4 stage (same point), so the whole result of a run comes out of the compiled code and
+    nothing is re-evaluated afterwards.  Row k of each record is sample k; each group is its
+    own contiguous array.
 Caches
     :func:`fixed_step_simulator` returns the same :class:`FixedStepSimulator` for the same
     closed loop (by identity, or by content: a digest of its serialised Functions), step,
@@ -235,7 +240,13 @@ class FixedStepSimulator:
 
 
 def _record_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
-    """``(x, t, p, noise) -> (x_next, y)``: one RK4 step and the record of its starting sample."""
+    """``(x, t, p, noise) -> (x_next, y)``: one RK4 step and, stacked in ``y``, the recorded
+    outputs of its starting sample (:func:`_recorded_outputs`, in order).
+
+    The states are not an output of the step: the chunk takes them from the accumulated
+    ``x_next`` of the step before (:func:`_build_chunk`), so every step writes two outputs
+    whatever the number of recorded groups (each output costs copies at every level of the
+    ``mapaccum``)."""
     t, p, noise = ca.SX.sym("t"), ca.SX.sym("p", loop.p0.size), ca.SX.sym("noise", 2)
     if n_shift == 0:
         x = ca.SX.sym("x", loop.n_states)
@@ -250,18 +261,13 @@ def _record_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
         xk_next = rk4_expr(lambda xx, tt: loop.core(xx, tt, p, noise, applied)[0], xk, t, dt)
         x_next = ca.vertcat(xk_next, buf[w:], fresh)
         groups = dict(zip(CLOSED_LOOP_OUTPUTS.groups, loop.core_outputs(xk, t, p, noise, applied)))
-    names = ["states"] + (["applied"] if n_shift else []) + list(_recorded_outputs(loop, n_shift))
-    values: dict[str, Any] = {
-        "states": xk if n_shift else x,
-        "applied": buf[0 : loop.delay_width] if n_shift else None,
-        **groups,
-    }
+    y = ca.vertcat(*(groups[nm] for nm in _recorded_outputs(loop, n_shift)))
     return ca.Function(
         "rk4_record_step",
         [x, t, p, noise],
-        [x_next, *(values[nm] for nm in names)],
+        [x_next, y],
         ["x", "t", "p", "noise"],
-        ["x_next", *names],
+        ["x_next", "y"],
         {"cse": True},
     )
 
@@ -289,17 +295,25 @@ def _build_chunk(loop: ClosedLoop, dt: float, n_shift: int, m: int) -> ca.Functi
     n_x = step.numel_in(0)
     xs, ts = ca.MX.sym("x0", n_x), ca.MX.sym("t", 1, m)
     ps, ns = ca.MX.sym("p", step.sparsity_in(2)), ca.MX.sym("noise", 2, m)
-    out = acc(xs, ts, ca.repmat(ps, 1, m), ns)
-    names = [step.name_out(i) for i in range(1, step.n_out())]
-    rec = out[1]  # recorded states (n × M): their extremes and sums for the divergence monitor
-    rows = [rec[i, :] for i in range(rec.size1())]
+    x_all, y_all = acc(xs, ts, ca.repmat(ps, 1, m), ns)
+    starts = ca.horzcat(xs, x_all[:, : m - 1])  # the state at the start of each step
+    n_record = loop.n_core if n_shift else loop.n_states
+    rec = starts[:n_record, :]
+    records = [rec] + ([starts[n_record : n_record + loop.delay_width, :]] if n_shift else [])
+    sizes = {g: hi - lo for g, (lo, hi) in CLOSED_LOOP_OUTPUTS.groups.items()}
+    row = 0
+    for name in _recorded_outputs(loop, n_shift):
+        records.append(y_all[row : row + sizes[name], :])
+        row += sizes[name]
+    names = ["states"] + (["applied"] if n_shift else []) + list(_recorded_outputs(loop, n_shift))
+    rows = [rec[i, :] for i in range(rec.size1())]  # extremes and sums for the divergence monitor
     extremes = ca.horzcat(
         ca.vertcat(*[ca.mmax(r) for r in rows]), ca.vertcat(*[ca.mmin(r) for r in rows]), ca.sum2(rec)
     )
     return ca.Function(
         "sim_chunk",
         [xs, ts, ps, ns],
-        [out[0][:, m - 1], *out[1:], extremes],
+        [x_all[:, m - 1], *records, extremes],
         ["x0", "t", "p", "noise"],
         ["x_last", *names, "extremes"],
     )
