@@ -263,19 +263,20 @@ def _track_bound(out: dict[str, Any]) -> None:
 
 
 def _batch_times(loop: Any, duration: float, dt: float, runs: int) -> dict[str, Any]:
-    """simulate_batch runs per second with 1 and 2 threads against single simulate calls
-    (interleaved: single run, batch with 1 thread, batch with 2 threads in every round)."""
+    """simulate_batch runs per second with 1 and 2 threads against a loop of single simulate
+    calls over the same parameter sets (interleaved: the loop, the batch with 1 thread, with 2
+    threads in every round; each timing covers all *runs*, so the minima are alike)."""
     p = np.tile(loop.p0, (runs, 1))
     p[:, loop.parameters.index("mass")] *= np.linspace(0.9, 1.1, runs)
     timed = _interleaved(
         {
-            "single": lambda: simulate(loop, duration, dt=dt),
+            "single": lambda: [simulate(loop, duration, dt=dt, p=row) for row in p],
             "batch_1": lambda: simulate_batch(loop, p, duration, dt, threads=1),
             "batch_2": lambda: simulate_batch(loop, p, duration, dt, threads=2),
         },
         3,
     )
-    single_s = timed["single"][0]
+    single_s = timed["single"][0] / runs
     out: dict[str, Any] = {"batch_runs": runs, "single_runs_per_s": 1.0 / single_s}
     for threads in (1, 2):
         wall = timed[f"batch_{threads}"][0]
