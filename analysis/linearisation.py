@@ -672,7 +672,11 @@ def function_jacobians(
     num = _numeric_point(function, point)
     syms = {n: ca.MX.sym(n, function.size_in(i)) for i, n in enumerate(names)}
     y = ca.vec(function.call(syms)[output])
-    jac = ca.Function("jac", [syms[n] for n in names], [y] + [ca.jacobian(y, ca.vec(syms[n])) for n in wrt])
+    jac = ca.Function(
+        f"{function.name()}_output_jacobians",
+        [syms[n] for n in names],
+        [y] + [ca.jacobian(y, ca.vec(syms[n])) for n in wrt],
+    )
     res = jac(*[ca.DM(num[n]) for n in names])
     vals: list[Any] = list(res) if isinstance(res, (list, tuple)) else [res]
     out: dict[str, np.ndarray] = {"value": np.asarray(vals[0], dtype=float).ravel()}
