@@ -21,10 +21,14 @@ from dmeda_ctrl.errors import OutputPathError, OutputWriteError
 from dmeda_ctrl.io import (
     OUTPUT_MARKER,
     atomic_directory,
+    atomic_write_text,
     check_output_directory,
+    clean_stale_fmu_folders,
+    clean_stale_temporaries,
     dumps_json,
     folders,
     output_directory,
+    temporaries,
 )
 
 MARKER_LIMIT = 2**24  # bytes: a larger marker is not read
@@ -324,3 +328,173 @@ def test_a_failing_removal_of_the_old_folder_does_not_fail_the_write(tmp_path, m
         (tmp / "new.txt").write_text("new")
     assert _names(out) == ["new.txt"]
     assert _names(tmp_path) == sorted([f".out.dmeda-old-{os.getpid()}", "out"])
+
+
+# --------------------------------------------------------------------------- temporaries
+@pytest.mark.parametrize("umask", [0o022, 0o027])
+def test_written_files_follow_the_umask_and_leave_it_alone(tmp_path, umask):
+    """Kills the ``chmod`` of a written file removed (mkstemp's 0o600 would stay) and the
+    restoring ``os.umask(mask)`` removed from ``_umask`` (the process's umask would become 0)."""
+    old = os.umask(umask)
+    try:
+        atomic_write_text(tmp_path / "a.txt", "a")
+        current = os.umask(umask)
+    finally:
+        os.umask(old)
+    assert current == umask
+    assert stat.S_IMODE((tmp_path / "a.txt").stat().st_mode) == 0o666 & ~umask
+
+
+def test_temporaries_of_a_running_process_are_left_and_the_process_is_not_signalled(tmp_path):
+    """Kills ``os.kill(pid, 0)`` -> ``os.kill(pid, 1)`` (SIGHUP would end the process) and the
+    live answer ``return True`` -> None / False (its temporary would be removed)."""
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        temp = tmp_path / f".out.dmeda-tmp-{child.pid}-abc"
+        temp.write_text("being written")
+        old = tmp_path / f".q.csv.dmeda-old-{child.pid}"
+        old.write_text("previous q")
+        assert clean_stale_temporaries(tmp_path) == []
+        with pytest.raises(subprocess.TimeoutExpired):
+            child.wait(timeout=0.5)  # still running: it was asked about, not signalled
+        assert _names(tmp_path) == sorted([temp.name, old.name])
+    finally:
+        child.kill()
+        child.wait()
+
+
+def test_a_pid_too_large_to_ask_about_is_left_alone(tmp_path):
+    """Kills ``return True`` on OverflowError -> None / False: a PID beyond the OS's range
+    cannot be asked about, so its entry is not touched."""
+    temp = tmp_path / f".out.dmeda-tmp-{10**30}-abc"
+    temp.write_text("x")
+    assert clean_stale_temporaries(tmp_path) == []
+    assert temp.exists()
+
+
+def test_entries_of_other_users_are_left_alone(tmp_path, dead_pid, monkeypatch):
+    """Kills ``getuid is None or ...`` -> ``is not None`` in ``_mine``: seen from another user
+    (a patched ``os.getuid``) our stale temporaries are not theirs to clean."""
+    (tmp_path / f".out.dmeda-tmp-{dead_pid}-abc").write_text("x")
+    (tmp_path / f"dmeda_fmu_{dead_pid}_abc").mkdir()
+    uid = os.getuid()
+    monkeypatch.setattr(os, "getuid", lambda: uid + 1)
+    assert clean_stale_temporaries(tmp_path) == []
+    assert clean_stale_fmu_folders(tmp_path) == []
+    monkeypatch.setattr(os, "getuid", lambda: uid)
+    assert len(clean_stale_temporaries(tmp_path)) == 1
+    assert len(clean_stale_fmu_folders(tmp_path)) == 1
+    assert _names(tmp_path) == []
+
+
+def test_stale_symbolic_links_are_removed_without_following_them(tmp_path, dead_pid):
+    """Kills ``entry.stat(follow_symlinks=False)`` -> ``True`` (a dangling link could not be
+    stat-ed and would stay): a stale link is removed, what it points to is kept."""
+    real = tmp_path / "real"
+    real.mkdir()
+    (real / "keep.txt").write_text("keep")
+    dangling = tmp_path / f".a.dmeda-tmp-{dead_pid}-x"
+    dangling.symlink_to(tmp_path / "nowhere")
+    to_dir = tmp_path / f".b.dmeda-tmp-{dead_pid}-y"
+    to_dir.symlink_to(real)
+    assert sorted(clean_stale_temporaries(tmp_path)) == sorted([dangling, to_dir])
+    assert _names(tmp_path) == ["real"] and _names(real) == ["keep.txt"]
+
+
+def test_fmu_folder_names_on_a_symbolic_link_are_not_followed(tmp_path, dead_pid):
+    """Kills ``follow_symlinks=False`` -> ``True`` in ``clean_stale_fmu_folders``: a link named
+    like an extraction folder is not one (not removed, not reported), its target is kept."""
+    real = tmp_path / "real"
+    real.mkdir()
+    (real / "keep.txt").write_text("keep")
+    (tmp_path / f"dmeda_fmu_{dead_pid}_link").symlink_to(real)
+    assert clean_stale_fmu_folders(tmp_path) == []
+    assert _names(tmp_path) == sorted(["real", f"dmeda_fmu_{dead_pid}_link"])
+    assert _names(real) == ["keep.txt"]
+
+
+def test_unlistable_folders_give_nothing(tmp_path):
+    """Kills ``return handled`` / ``return removed`` -> None when the folder cannot be listed."""
+    assert clean_stale_temporaries(tmp_path / "missing") == []
+    assert clean_stale_fmu_folders(tmp_path / "missing") == []
+
+
+class _VanishedEntry:
+    """A directory entry removed between the listing and its ``stat``."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def stat(self, follow_symlinks: bool = True) -> os.stat_result:
+        raise FileNotFoundError(errno.ENOENT, "No such file or directory", self.name)
+
+
+def test_entries_vanishing_during_the_clean_are_skipped(tmp_path, dead_pid, monkeypatch):
+    """Kills the ``continue`` after a failing ``entry.stat`` removed (both cleaners)."""
+    names = [f".out.dmeda-tmp-{dead_pid}-abc", f"dmeda_fmu_{dead_pid}_abc"]
+    monkeypatch.setattr(temporaries.os, "scandir", lambda base: iter([_VanishedEntry(n) for n in names]))
+    assert clean_stale_temporaries(tmp_path) == []
+    assert clean_stale_fmu_folders(tmp_path) == []
+
+
+def test_a_stale_entry_that_cannot_be_removed_does_not_fail_the_clean(tmp_path, dead_pid, monkeypatch):
+    """Kills ``rmtree(..., ignore_errors=True)`` -> ``False`` in ``_remove`` and in
+    ``clean_stale_fmu_folders``: a file that cannot be removed leaves its folder in place and
+    the clean goes on."""
+    for name in (f".out.dmeda-tmp-{dead_pid}-abc", f"dmeda_fmu_{dead_pid}_abc"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "stuck.txt").write_text("x")
+    _stuck_unlink(monkeypatch, "stuck.txt")
+    assert clean_stale_temporaries(tmp_path) == [tmp_path / f".out.dmeda-tmp-{dead_pid}-abc"]
+    assert clean_stale_fmu_folders(tmp_path) == [tmp_path / f"dmeda_fmu_{dead_pid}_abc"]
+
+
+def test_errors_about_the_temporary_folder_name_the_target(tmp_path):
+    """Kills ``_names_temp`` / ``_errors_name_target`` changes: an OSError inside the block
+    about a path in the temporary folder names the target instead (and is an
+    OutputPathError); one about another path is re-raised as it is."""
+    target = tmp_path / "out"
+    with pytest.raises(OutputPathError) as info, atomic_directory(target) as tmp:
+        (tmp / "missing" / "x.txt").write_text("x")
+    assert str(info.value) == f"cannot write {os.fspath(target.resolve())!r}: No such file or directory"
+    assert "dmeda-tmp" not in str(info.value)
+    elsewhere = tmp_path / "elsewhere" / "x.txt"
+    with pytest.raises(FileNotFoundError) as info2, atomic_directory(target):
+        elsewhere.write_text("x")
+    assert info2.value.filename == os.fspath(elsewhere)
+    with pytest.raises(OSError, match="no file name") as info3, atomic_directory(target):
+        raise OSError(errno.EIO, "no file name")
+    assert type(info3.value) is OSError
+    assert _names(tmp_path) == []
+
+
+def test_errors_naming_the_temporary_as_second_file_name_the_target(tmp_path):
+    """Kills ``(exc.filename, exc.filename2)`` losing its second name (a rename's target)."""
+    target = tmp_path / "out"
+    with (
+        pytest.raises(OutputWriteError, match=r"cannot write '.*out': Input/output error"),
+        atomic_directory(target) as tmp,
+    ):
+        # OSError(errno, strerror, filename, winerror, filename2), as a failing rename raises
+        raise OSError(errno.EIO, "Input/output error", "/somewhere/else", None, os.fspath(tmp / "f"))
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="needs /proc/self/fd (Linux)")
+def test_writes_do_not_leak_file_descriptors(tmp_path):
+    """Kills ``os.close(fd)`` of the temporary removed (one descriptor leaked per write)."""
+    atomic_write_text(tmp_path / "warm.txt", "x")
+    before = len(os.listdir("/proc/self/fd"))
+    for i in range(20):
+        atomic_write_text(tmp_path / f"{i}.txt", "x")
+    assert len(os.listdir("/proc/self/fd")) <= before
+
+
+def test_a_failing_rename_of_a_written_file_is_an_error_naming_it(tmp_path, monkeypatch):
+    """Kills the raise after a failing ``chmod``/``os.replace`` of the temporary file removed
+    (the write would silently not happen)."""
+    (tmp_path / "b.txt").write_text("old")
+    _fail(monkeypatch, "replace", lambda src, dst, *_: _is_temp(src))
+    for name in ("a.txt", "b.txt"):
+        with pytest.raises(OutputWriteError, match=rf"cannot write '.*{name}': Input/output error"):
+            atomic_write_text(tmp_path / name, "new")
+    assert (tmp_path / "b.txt").read_text() == "old" and not (tmp_path / "a.txt").exists()
