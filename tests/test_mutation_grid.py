@@ -292,3 +292,12 @@ def test_grid_map_checks_its_array():
     np.testing.assert_array_equal(
         grid_map(np.array([[True, False]], dtype=np.uint8)).blocked, [[True, False]]
     )
+
+
+def test_grid_map_inflates_with_a_unit_cell_by_default():
+    """Kills the default ``cell_size=1.0`` changed and ``inflate > 0`` -> ``inflate > 1``."""
+    blocked = np.zeros((5, 5), dtype=bool)
+    blocked[2, 2] = True
+    g = grid_map(blocked, inflate=1.0)
+    np.testing.assert_array_equal(g.blocked, _brute_force_inflation(blocked, 1.0, 1.0))
+    assert int(g.blocked.sum()) == 5  # the cell and its 4 edge neighbours
