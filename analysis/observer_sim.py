@@ -87,7 +87,26 @@ def simulated_sweep(
     alpha: float = 1.0,
     delta: float = 0.01,
 ) -> list[SquareWaveError]:
-    """:func:`simulated_square_wave_error` for β1 = 2ω_o, β2 = ω_o² over *bandwidths*."""
+    """:func:`simulated_square_wave_error` for β1 = 2ω_o, β2 = ω_o² over *bandwidths*.
+
+    Parameters
+    ----------
+    bandwidths : sequence of float
+        Observer bandwidths ω_o [rad/s] (at least one).
+    config : Config, optional
+        Configuration of the closed loop (default :func:`~dmeda_ctrl.config.default_config`).
+    duration : float
+        Simulated time of each run [s].
+    dt : float
+        Fixed RK4 step [s].
+    alpha, delta : float
+        ``fal`` exponent and linear-zone width of the observer (``alpha = 1``: linear ESO).
+
+    Returns
+    -------
+    list of SquareWaveError
+        One per bandwidth, in order.
+    """
     values = np.asarray(bandwidths, dtype=float).ravel()
     if values.size == 0:
         raise AnalysisError("empty sweep of bandwidth")
@@ -114,6 +133,27 @@ def residual_oscillation(
     unstable loop (see :func:`~.error_models.tracking_error_model`) shows a sustained
     friction limit cycle with |ω| of the order of the friction smoothing v_s; a stable
     one decays to numerical zero.
+
+    Parameters
+    ----------
+    gains : ESOGains, optional
+        Observer gains (default ``config.eso``).
+    config : Config, optional
+        Configuration of the closed loop (default :func:`~dmeda_ctrl.config.default_config`).
+    duration : float
+        Simulated time [s].
+    settle : float
+        Start of the measured window [s] (``0 < settle < duration``).
+    initial_offset : float
+        Initial lateral offset from the line [m].
+    dt : float
+        Fixed RK4 step [s].
+
+    Returns
+    -------
+    dict
+        ``lateral_error_peak_to_peak_m``, ``yaw_rate_peak_rad_s`` and
+        ``steady_position_error_max_m`` over ``t ≥ settle``.
     """
     if not (0 < settle < duration):
         raise AnalysisError(f"need 0 < settle < duration, got settle={settle}, duration={duration}")
@@ -146,6 +186,28 @@ def noise_response(
     Returns the standard deviation of the v-channel estimation error z2 − x_t and of the
     commanded torque τ_r after *settle* seconds, and the steady position-error maximum:
     the time-domain counterpart of the noise gains (y → z2 and y → u).
+
+    Parameters
+    ----------
+    gains : ESOGains, optional
+        Observer gains (default ``config.eso``).
+    config : Config, optional
+        Configuration of the closed loop (default :func:`~dmeda_ctrl.config.default_config`).
+    noise : float
+        Noise level: the measured (v, ω) are multiplied by ``1 + U(−noise, noise)``.
+    duration : float
+        Simulated time [s].
+    settle : float
+        Start of the measured window [s].
+    seed : int
+        Seed of the noise.
+    dt : float
+        Fixed RK4 step [s].
+
+    Returns
+    -------
+    dict
+        ``z2_error_std``, ``torque_std`` and ``steady_position_error_max_m`` over ``t ≥ settle``.
     """
     config = config or default_config()
     if gains is not None:

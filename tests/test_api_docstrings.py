@@ -17,13 +17,7 @@ import pytest
 from numpydoc.docscrape import FunctionDoc
 
 #: Modules whose public API is not yet fully documented (remove a module once it passes).
-PENDING: frozenset[str] = frozenset(
-    {
-        "dmeda_ctrl.analysis.observer_sim",
-        "dmeda_ctrl.bench.exp_planning",
-        "dmeda_ctrl.demo.fmu",
-    }
-)
+PENDING: frozenset[str] = frozenset()
 
 
 def _modules() -> list[str]:

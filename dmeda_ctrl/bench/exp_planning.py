@@ -40,7 +40,17 @@ def _opt_protocol(ctx: BenchContext, runs: int | None) -> dict[str, Any]:
 
 
 def table1(ctx: BenchContext) -> ExperimentResult:
-    """Table 1 via :func:`dmeda_ctrl.bench.continuous.table1` (+ scipy DE, CMA-ES)."""
+    """Table 1 via :func:`dmeda_ctrl.bench.continuous.table1` (+ scipy DE, CMA-ES).
+
+    Parameters
+    ----------
+    ctx : BenchContext
+        The bench settings (seed, runs, ``quick``).
+
+    Returns
+    -------
+    ExperimentResult
+    """
     data = _call(
         ctx,
         "dmeda_ctrl.bench.continuous:table1",
@@ -102,7 +112,17 @@ def table1(ctx: BenchContext) -> ExperimentResult:
 
 
 def fig7(ctx: BenchContext) -> ExperimentResult:
-    """Fig. 7: convergence on Bent Cigar and Discus."""
+    """Fig. 7: convergence on Bent Cigar and Discus.
+
+    Parameters
+    ----------
+    ctx : BenchContext
+        The bench settings (seed, runs — at most 5 here —, ``quick``).
+
+    Returns
+    -------
+    ExperimentResult
+    """
     from dmeda_ctrl.bench.continuous import plot_convergence
 
     runs = None if ctx.runs is None else min(int(ctx.runs), 5)

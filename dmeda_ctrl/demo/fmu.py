@@ -21,7 +21,18 @@ __all__ = ["fmu_stage", "planned_reference"]
 
 
 def planned_reference(ctx: DemoContext) -> str:
-    """A reference JSON file written by an earlier stage, else ``"circle"``."""
+    """A reference JSON file written by an earlier stage, else ``"circle"``.
+
+    Parameters
+    ----------
+    ctx : DemoContext
+        The demo's context (the earlier stages' results and the output folder).
+
+    Returns
+    -------
+    str
+        The reference file's path, or ``"circle"``.
+    """
     for summary in (ctx.results or {}).values():
         if not isinstance(summary, dict):
             continue
@@ -40,7 +51,17 @@ def fmu_stage(ctx: DemoContext) -> dict[str, Any]:
 
     Both FMUs are validated (``fmpy.validation.validate_fmu``), simulated with FMPy and
     compared with the native CasADi simulation; the co-simulation master also drives the
-    plant FMU. Returns the files and the maximum differences.
+    plant FMU.
+
+    Parameters
+    ----------
+    ctx : DemoContext
+        The demo's context (configuration, output folder, ``quick``, earlier results).
+
+    Returns
+    -------
+    dict
+        The files written and the maximum differences.
     """
     out = Path(ctx.out) / "fmu"
     out.mkdir(parents=True, exist_ok=True)
