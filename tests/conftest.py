@@ -100,6 +100,14 @@ def cli():
     return run_cli
 
 
+@pytest.fixture
+def dead_pid() -> int:
+    """The PID of a process that has finished."""
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
 @pytest.fixture(scope="session")
 def movingai_dir() -> Path:
     """Folder of the Moving AI benchmarks (``dmeda_ctrl.datasets.movingai_dir``).

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -32,14 +30,6 @@ from dmeda_ctrl.io import (
     to_jsonable,
     versions,
 )
-
-
-@pytest.fixture
-def dead_pid() -> int:
-    """The PID of a process that has finished."""
-    proc = subprocess.Popen([sys.executable, "-c", "pass"])
-    proc.wait()
-    return proc.pid
 
 
 def _names(folder: Path) -> list[str]:

@@ -34,14 +34,6 @@ from dmeda_ctrl.io import (
 MARKER_LIMIT = 2**24  # bytes: a larger marker is not read
 
 
-@pytest.fixture
-def dead_pid() -> int:
-    """The PID of a process that has finished."""
-    proc = subprocess.Popen([sys.executable, "-c", "pass"])
-    proc.wait()
-    return proc.pid
-
-
 def _names(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir())
 
@@ -243,47 +235,37 @@ def _is_temp(path) -> bool:
     return ".dmeda-tmp-" in os.fspath(path)
 
 
-def test_chmod_failure_names_the_target_and_keeps_the_old_folder(tmp_path, monkeypatch):
-    """Kills the raise after a failing ``chmod`` of the new folder removed."""
+def _failing_write_keeps_the_old_folder(tmp_path: Path, monkeypatch, name: str, when) -> None:
+    """``atomic_directory`` over an existing ``out`` while ``os.NAME`` fails when ``when(out, *args)``:
+    one-line error naming the target, the old folder kept under its name, nothing else left."""
     out = tmp_path / "out"
     out.mkdir()
     (out / "old.txt").write_text("old")
-    _fail(monkeypatch, "chmod", lambda path, *_: _is_temp(path))
+    _fail(monkeypatch, name, lambda *args: when(out, *args))
     with (
         pytest.raises(OutputWriteError, match=r"cannot write '.*out': Input/output error"),
         atomic_directory(out) as tmp,
     ):
         (tmp / "new.txt").write_text("new")
     assert _names(tmp_path) == ["out"] and _names(out) == ["old.txt"]
+
+
+def test_chmod_failure_names_the_target_and_keeps_the_old_folder(tmp_path, monkeypatch):
+    """Kills the raise after a failing ``chmod`` of the new folder removed."""
+    _failing_write_keeps_the_old_folder(tmp_path, monkeypatch, "chmod", lambda out, path, *_: _is_temp(path))
 
 
 def test_failing_to_move_the_old_folder_aside_names_the_target(tmp_path, monkeypatch):
     """Kills the raise after a failing ``os.replace(target, old)`` removed."""
-    out = tmp_path / "out"
-    out.mkdir()
-    (out / "old.txt").write_text("old")
-    _fail(monkeypatch, "replace", lambda src, dst, *_: Path(src) == out.resolve())
-    with (
-        pytest.raises(OutputWriteError, match=r"cannot write '.*out': Input/output error"),
-        atomic_directory(out) as tmp,
-    ):
-        (tmp / "new.txt").write_text("new")
-    assert _names(tmp_path) == ["out"] and _names(out) == ["old.txt"]
+    _failing_write_keeps_the_old_folder(
+        tmp_path, monkeypatch, "replace", lambda out, src, *_: Path(src) == out.resolve()
+    )
 
 
 def test_failing_to_move_the_new_folder_in_puts_the_old_one_back(tmp_path, monkeypatch):
     """Kills the ``os.replace(old, target)`` roll-back (and its ``if``) and the raise removed:
     the old folder is back under its name, nothing else is left."""
-    out = tmp_path / "out"
-    out.mkdir()
-    (out / "old.txt").write_text("old")
-    _fail(monkeypatch, "replace", lambda src, dst, *_: _is_temp(src))
-    with (
-        pytest.raises(OutputWriteError, match=r"cannot write '.*out': Input/output error"),
-        atomic_directory(out) as tmp,
-    ):
-        (tmp / "new.txt").write_text("new")
-    assert _names(tmp_path) == ["out"] and _names(out) == ["old.txt"]
+    _failing_write_keeps_the_old_folder(tmp_path, monkeypatch, "replace", lambda out, src, *_: _is_temp(src))
     with (
         pytest.raises(OutputWriteError, match="cannot write"),
         atomic_directory(tmp_path / "fresh") as tmp,
