@@ -226,7 +226,7 @@ def _simulation_times(loop: Any, duration: float, dt: float, repeats: int) -> di
         "outputs_share": (rec_cpu - integ_cpu) / integ_cpu,
         "metrics_share": (nomon_cpu - rec_cpu) / integ_cpu,
         "monitor_share": (sim_cpu - nomon_cpu) / integ_cpu,
-        "monitor_share_measured_inside": mon["seconds"] / integ_s,
+        "monitor_share_measured_inside": mon["seconds"] / integ_cpu,  # CPU / CPU
         "realtime_factor_integration": duration / integ_s,
         "realtime_factor_simulate": duration / sim_s,
     }

@@ -36,7 +36,9 @@ step doubling (RK4 only)
     each state's scale, must stay below ``step_tolerance`` per step.
 
 The monitor keeps a few numbers of a run (:meth:`DivergenceMonitor.summary`) and the time
-it spent (:attr:`DivergenceMonitor.seconds`; the overhead is measured by ``dmeda bench speed``).
+it spent (:attr:`DivergenceMonitor.seconds`: CPU time of the calling thread, set-up included,
+so neither other threads nor a busy machine count; the overhead is measured by
+``dmeda bench speed``).
 
 Use from any simulation path (the rows are the closed loop's states, ``loop.state_names``)::
 
@@ -53,6 +55,7 @@ method keeps the bounds, the finiteness and the growth test.
 from __future__ import annotations
 
 import math
+import operator
 import time
 import weakref
 from collections import deque
@@ -138,6 +141,10 @@ class MonitorOptions:
             object.__setattr__(self, name, require_int(name, getattr(self, name), low))
 
 
+_DEFAULT_OPTIONS = MonitorOptions()
+_POSE, _VELOCITY = PLANT_STATES.group("pose").names, PLANT_STATES.group("velocity").names
+
+
 @dataclass(frozen=True)
 class DivergenceBounds:
     """The bounds of one run (see :func:`divergence_monitor`).
@@ -213,21 +220,27 @@ class DivergenceMonitor:
         options: MonitorOptions | None = None,
     ) -> None:
         self.bounds = bounds
-        self.options = options or MonitorOptions()
+        self.options = options or _DEFAULT_OPTIONS
         self.position, self.velocity = tuple(position), tuple(velocity)
         self.others = np.asarray(others, dtype=int)
         self.n = len(bounds.scale)
         self.t0, self.duration, self.dt, self.method = float(t0), float(duration), dt, method
-        self._probe = BufferedFunction(probe) if probe is not None and dt is not None else None
-        if self._probe is not None and p is not None:
-            self._probe.args[2][:] = p
         self._scale = np.asarray(bounds.scale, dtype=float)
+        self._probe = BufferedFunction(probe) if probe is not None and dt is not None else None
+        self._applied_arg: int | None = None
+        if self._probe is not None:
+            fun = self._probe.function
+            self._probe.args[fun.index_in("scale")][:] = self._scale
+            if p is not None:
+                self._probe.args[fun.index_in("p")][:] = p
+            if "applied" in fun.name_in():
+                self._applied_arg = fun.index_in("applied")
         self._watch = np.concatenate([self.others, np.asarray(self.velocity, dtype=int)])
         self._others = [int(i) for i in self.others]
-        self._watch_list = [int(i) for i in self._watch]
-        self._scale_list = self._scale.tolist()
-        self._ref_list: list[float] = []
-        self._vel = list(self.velocity)
+        self._watch_list = self._watch.tolist()
+        self._far_ref: list[float] = []
+        self._far_tol: list[float] = []
+        self._hi, self._lo = self._limit_vectors()
         self._spreads: deque[float] = deque(maxlen=self.options.growth_windows + 1)
         self._window: tuple[float, list[float], list[float]] | None = None
         o = self.options
@@ -311,13 +324,13 @@ class DivergenceMonitor:
         applied : ndarray, optional
             The delayed value applied at *t* (shift-register delay).
         """
-        begin = time.perf_counter()
+        begin = time.thread_time()
         try:
             x = np.asarray(state, dtype=float)
             self._bounds(np.array([t], dtype=float), x[None, :], None)
             self._check_probe(t, x, None if applied is None else np.asarray(applied, dtype=float))
         finally:
-            self.seconds += time.perf_counter() - begin
+            self.seconds += time.thread_time() - begin
 
     def check_sample(self, t: float, state: np.ndarray, applied: np.ndarray | None = None) -> None:
         """Check one sample (for paths that produce one sample at a time).
@@ -359,7 +372,7 @@ class DivergenceMonitor:
         """
         if times.size == 0:
             return
-        begin = time.perf_counter()
+        begin = time.thread_time()
         try:
             self._bounds(times, states, extremes)
             if self._probe is not None and self.probes < self.options.max_probes:
@@ -369,19 +382,32 @@ class DivergenceMonitor:
                 if due or self._far(states[-1]):
                     self._check_probe(float(times[-1]), states[-1], None if applied is None else applied[-1])
         finally:
-            self.seconds += time.perf_counter() - begin
+            self.seconds += time.thread_time() - begin
+
+    def _limit_vectors(self) -> tuple[list[float], list[float]]:
+        """Upper and lower limit of each state column (±inf where unbounded: the heading)."""
+        b, (ix, iy), (iv, iw) = self.bounds, self.position, self.velocity
+        x0, x1, y0, y1 = b.box
+        hi, lo = np.full(self.n, np.inf), np.full(self.n, -np.inf)
+        hi[self.others], lo[self.others] = b.state, -b.state
+        hi[[ix, iy, iv, iw]] = [x1 + b.position, y1 + b.position, b.speed, b.yaw_rate]
+        lo[[ix, iy, iv, iw]] = [x0 - b.position, y0 - b.position, -b.speed, -b.yaw_rate]
+        return hi.tolist(), lo.tolist()
 
     def _bounds(self, times: np.ndarray, states: np.ndarray, extremes: np.ndarray | None) -> None:
         st = states[:, : self.n]
         if extremes is not None:
-            hi, lo, total = (extremes[i, : self.n].tolist() for i in range(3))
+            hi, lo, total = extremes[:, : self.n].tolist()
         else:
             hi, lo = st.max(axis=0).tolist(), st.min(axis=0).tolist()
             total = hi
-        self._limits(times, st, lo, hi)  # NaN compares False: the finiteness test follows
-        if not math.isfinite(sum(hi) + sum(lo) + sum(total)):
+        # one pass per side against the limits; only a violation pays for the detailed search
+        if any(map(operator.gt, hi, self._hi)) or any(map(operator.lt, lo, self._lo)):
+            self._limits(times, st, lo, hi)
+        if not math.isfinite(sum(hi) + sum(lo) + sum(total)):  # NaN compares False above
             self._locate(times, st, lambda s: ~np.isfinite(s).all(axis=1), "non-finite state")
-        self._growth(times, lo, hi)
+        iv, iw = self.velocity
+        self._growth(times, lo[iv], hi[iv], lo[iw], hi[iw])
 
     def _limits(self, times: np.ndarray, states: np.ndarray, lo: list[float], hi: list[float]) -> None:
         b = self.bounds
@@ -416,16 +442,15 @@ class DivergenceMonitor:
             j = int(self.others[np.argmax(np.abs(states[k, self.others]))])
             self.fail(float(times[k]), f"state {j} = {states[k, j]:.3g} beyond the bound {b.state:.3g}")
 
-    def _growth(self, times: np.ndarray, lo: list[float], hi: list[float]) -> None:
+    def _growth(self, times: np.ndarray, lo_v: float, hi_v: float, lo_w: float, hi_w: float) -> None:
         """Accumulate the v/ω range into the open window; close it once it spans growth_window."""
-        iv, iw = self.velocity
         t_start = self._window[0] if self._window is not None else float(times[0])
         if self._window is not None:
             _, h, l = self._window
-            h = [max(h[0], hi[iv]), max(h[1], hi[iw])]
-            l = [min(l[0], lo[iv]), min(l[1], lo[iw])]
+            h = [max(h[0], hi_v), max(h[1], hi_w)]
+            l = [min(l[0], lo_v), min(l[1], lo_w)]
         else:
-            h, l = [hi[iv], hi[iw]], [lo[iv], lo[iw]]
+            h, l = [hi_v, hi_w], [lo_v, lo_w]
         if float(times[-1]) - t_start >= self.options.growth_window:
             self._window = None
             self._spread(h[0] - l[0], h[1] - l[1], float(times[-1]), float(times[-1]) - t_start)
@@ -454,37 +479,36 @@ class DivergenceMonitor:
         self.fail(float(times[self._first(states, bad)]), reason)
 
     def _far(self, row: np.ndarray) -> bool:
+        """Has a watched state moved by more than ``far`` × max(scale, |value|) since the last check?"""
         if self._last_probe is None:
             return True
-        x, ref, scale, far = row.tolist(), self._ref_list, self._scale_list, self.options.far
-        for i in self._watch_list:
-            r = ref[i]
-            if abs(x[i] - r) > far * max(scale[i], abs(r)):
-                return True
-        return False
+        x = row.tolist()
+        return any(abs(x[i] - r) > tol for i, r, tol in zip(self._watch_list, self._far_ref, self._far_tol))
 
     def _check_probe(self, t: float, row: np.ndarray, applied: np.ndarray | None) -> None:
         if self._probe is None or self.dt is None:
             return
-        pr = self._probe
+        pr, dt = self._probe, self.dt
         pr.args[0][:] = row[: self.n]
         pr.args[1][0] = t
-        if len(pr.args) > 4 and applied is not None:
-            pr.args[4][:] = applied
-        jac, diff = pr()
+        if self._applied_arg is not None and applied is not None:
+            pr.args[self._applied_arg][:] = applied
+        jac, _diff, stats = pr()
         self.probes += 1
         self._last_probe = np.array(row[: self.n], dtype=float)
-        self._ref_list = self._last_probe.tolist()
-        n = self.n
-        jm = jac.reshape(n, n, order="F")
-        bound = float(np.abs(jm).sum(axis=1).max())  # ρ(J) ≤ ‖J‖∞ and ρ(J) ≤ ‖J²‖∞^½ (NaN if not finite)
-        if math.isfinite(bound) and self.dt * bound > 1.0:
-            bound = min(bound, math.sqrt(float(np.abs(jm @ jm).sum(axis=1).max())))
-        if self.dt * bound <= 1.0:
+        ref = self._last_probe[self._watch]
+        self._far_ref = ref.tolist()
+        self._far_tol = (self.options.far * np.maximum(self._scale[self._watch], np.abs(ref))).tolist()
+        norm, norm2, err, jac_finite, diff_finite = stats.tolist()
+        # ρ(J) ≤ ‖J‖∞ and ρ(J) ≤ ‖J²‖∞^½, both computed in the probe (NaN if J is not finite)
+        finite = jac_finite == 1.0 and math.isfinite(norm)
+        bound = (min(norm, norm2) if dt * norm > 1.0 else norm) if finite else math.nan
+        if dt * bound <= 1.0:
             # |z| ≤ 1: |R(z) − e^z| ≤ 0.01 ≤ 0.05·e^{Re z}: inside the accepted region, no eigenproblem
             eig, rho = np.zeros(0, dtype=complex), bound
         else:
-            eig = np.linalg.eigvals(jm) if math.isfinite(bound) else np.array([complex(np.inf)])
+            n = self.n
+            eig = np.linalg.eigvals(jac.reshape(n, n, order="F")) if finite else np.array([complex(np.inf)])
             rho = float(np.max(np.abs(eig)))
             self._eig = eig
         self.max_dt_rho = max(self.max_dt_rho, self.dt * rho)
@@ -500,9 +524,7 @@ class DivergenceMonitor:
                 f"eigenvalue {lam:.4g} 1/s gives |R(dt·λ)| = {amp:.3g} > 1",
                 numerical=True,
             )
-        err = (
-            float(np.max(np.abs(diff) * (16.0 / 15.0) / self._scale)) if np.isfinite(diff).all() else math.inf
-        )
+        err = err if diff_finite == 1.0 else math.inf
         self.max_step_error = max(self.max_step_error, err)
         if err > self.options.step_tolerance:
             self.fail(
@@ -574,12 +596,12 @@ def divergence_monitor(
     -------
     DivergenceMonitor
     """
-    begin = time.perf_counter()
-    o = options or MonitorOptions()
+    begin = time.thread_time()
+    o = options or _DEFAULT_OPTIONS
     x0 = loop.x0() if x0 is None else np.asarray(x0, dtype=float).ravel()
     p = loop.p0 if p is None else np.asarray(p, dtype=float).ravel()
     names = loop.states.names[: loop.n_core] if shift else loop.states.names
-    pose, vel = PLANT_STATES.group("pose").names, PLANT_STATES.group("velocity").names
+    pose, vel = _POSE, _VELOCITY
     ix, iy, ith = (loop.states.index(nm) for nm in pose)
     iv, iw = (loop.states.index(nm) for nm in vel)
     box, vmax, wmax, r0 = _reference_box(loop, duration)
@@ -604,5 +626,5 @@ def divergence_monitor(
     mon = DivergenceMonitor(
         bounds, (ix, iy), (iv, iw), others, loop.t0, duration, dt if fixed else None, method, probe, p, o
     )
-    mon.seconds += time.perf_counter() - begin  # the monitor's cost includes setting it up
+    mon.seconds += time.thread_time() - begin  # the monitor's cost includes setting it up
     return mon

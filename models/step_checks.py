@@ -2,8 +2,9 @@
 
 ``R(z) = 1 + z + z²/2 + z³/6 + z⁴/24`` is the amplification of one classical RK4 step on
 ``ẋ = λx`` with ``z = dt·λ``.  :func:`probe_function` builds, for a closed loop and a step,
-one CasADi Function returning the Jacobian ``∂ẋ/∂x`` and the step-doubling difference
-``x_dt/2,dt/2 − x_dt`` (the Richardson estimate of the step's local error is 16/15 of it),
+one CasADi Function returning the Jacobian ``∂ẋ/∂x``, the step-doubling difference
+``x_dt/2,dt/2 − x_dt`` (the Richardson estimate of the step's local error is 16/15 of it)
+and the norms and finiteness flags the monitor compares (so a check costs one call),
 evaluated by :class:`~.monitor.DivergenceMonitor` at a few samples of a run; it is compiled
 and cached like the simulator (a new process loads it, :func:`~.compiled.compile_cached`).
 """
@@ -126,7 +127,7 @@ def round_down(x: float) -> float:
 
 
 def probe_function(loop: ClosedLoop, dt: float, shift: bool) -> ca.Function:
-    """``probe(x, t, p, noise[, applied]) -> (J, d)``: Jacobian and step-doubling difference.
+    """``probe(x, t, p, noise[, applied], scale) -> (J, d, stats)``: the checks at one sample.
 
     Cached per closed loop, step and delay representation.
 
@@ -142,7 +143,12 @@ def probe_function(loop: ClosedLoop, dt: float, shift: bool) -> ca.Function:
     Returns
     -------
     casadi.Function
-        Outputs: the dense Jacobian (n × n) and ``x_dt/2,dt/2 − x_dt`` (n).
+        Inputs named ``x``, ``t``, ``p``, ``noise`` (, ``applied``), ``scale`` (each state's
+        scale); outputs ``J`` (the dense Jacobian, n × n), ``d`` (``x_dt/2,dt/2 − x_dt``, n)
+        and ``stats`` (5): ``‖J‖∞``, ``‖J²‖∞^½``, the relative error estimate
+        ``max(16/15·|d| / scale)``, and two flags, 1 when every entry of J (of d) is finite
+        and 0 otherwise.  The three norms mean something only when both flags are 1
+        (CasADi's ``fmax`` skips NaN).
     """
     cache = _PROBES.setdefault(loop, {})
     key = (float(dt), bool(shift))
@@ -154,23 +160,44 @@ def probe_function(loop: ClosedLoop, dt: float, shift: bool) -> ca.Function:
     return fun
 
 
+def _all_finite(v: Any) -> Any:
+    """1 when every entry of *v* is finite, else 0 (NaN and ±inf fail ``|v| ≤ max float``)."""
+    return ca.mmin(ca.fabs(v) <= float(np.finfo(float).max))
+
+
 def _build_probe(loop: ClosedLoop, dt: float, shift: bool) -> ca.Function:
     t, p, noise = ca.SX.sym("t"), ca.SX.sym("p", loop.p0.size), ca.SX.sym("noise", 2)
     if shift:
         x, held = ca.SX.sym("x", loop.n_core), ca.SX.sym("applied", loop.delay_width)
-        args = [x, t, p, noise, held]
+        args, names = [x, t, p, noise, held], ["x", "t", "p", "noise", "applied"]
 
         def rate(xx: Any, tt: Any) -> Any:
             return loop.core(xx, tt, p, noise, held)[0]
     else:
         x = ca.SX.sym("x", loop.n_states)
-        args = [x, t, p, noise]
+        args, names = [x, t, p, noise], ["x", "t", "p", "noise"]
 
         def rate(xx: Any, tt: Any) -> Any:
             return loop.f_noisy(xx, tt, p, noise)
 
-    jac = ca.jacobian(rate(x, t), x)
+    scale = ca.SX.sym("scale", x.numel())
+    jac = ca.densify(ca.jacobian(rate(x, t), x))
     half = 0.5 * dt
     two = rk4_expr(rate, rk4_expr(rate, x, t, half), t + half, half)
-    one = rk4_expr(rate, x, t, dt)
-    return ca.Function("monitor_probe", args, [ca.densify(jac), two - one], {"cse": True})
+    diff = two - rk4_expr(rate, x, t, dt)
+    row_sums = ca.sum2(ca.fabs(jac))
+    stats = ca.vertcat(
+        ca.mmax(row_sums),
+        ca.sqrt(ca.mmax(ca.sum2(ca.fabs(ca.mtimes(jac, jac))))),
+        ca.mmax(ca.fabs(diff) * (16.0 / 15.0) / scale),
+        _all_finite(ca.vec(jac)),
+        _all_finite(diff),
+    )
+    return ca.Function(
+        "monitor_probe",
+        [*args, scale],
+        [jac, diff, stats],
+        [*names, "scale"],
+        ["J", "d", "stats"],
+        {"cse": True},
+    )

@@ -111,7 +111,7 @@ def test_step_doubling_estimates_the_true_one_step_error():
     probe = BufferedFunction(probe_function(loop, dt, False))
     probe.args[0][:] = x0
     probe.args[2][:] = loop.p0
-    _jac, diff = probe()
+    _jac, diff, _stats = probe()
     one = np.asarray(rk4_step(loop.f_noisy, dt)(x0, 0.0, loop.p0, np.zeros(2))).ravel()
     exact = simulate(loop, 2 * dt, dt, method="cvodes", x0=x0, rtol=1e-13, atol=1e-15, monitor=False).states[
         1
@@ -120,6 +120,27 @@ def test_step_doubling_estimates_the_true_one_step_error():
     estimate = np.abs(diff) * 16.0 / 15.0
     big = true_err > 1e-3 * true_err.max()
     assert np.all(estimate[big] < 2.0 * true_err[big]) and np.all(estimate[big] > 0.5 * true_err[big])
+
+
+def test_probe_norms_and_flags_equal_numpy_on_its_jacobian_and_difference():
+    """The compiled probe's stats against NumPy on its own J and d (rel 1e-12); NaN/inf flagged."""
+    loop = closed_loop(reference="line")
+    probe = BufferedFunction(probe_function(loop, 5e-3, False))
+    fun = probe.function
+    scale = np.linspace(0.5, 3.0, loop.n_states)
+    probe.args[fun.index_in("scale")][:] = scale
+    probe.args[fun.index_in("p")][:] = loop.p0
+    probe.args[fun.index_in("x")][:] = loop.x0(0.3) + np.linspace(0.0, 0.2, loop.n_states)
+    jac, diff, stats = (r.copy() for r in probe())
+    n = loop.n_states
+    jm = jac.reshape(n, n, order="F")
+    assert stats[0] == pytest.approx(np.abs(jm).sum(axis=1).max(), rel=1e-12)
+    assert stats[1] == pytest.approx(math.sqrt(np.abs(jm @ jm).sum(axis=1).max()), rel=1e-12)
+    assert stats[2] == pytest.approx(np.max(np.abs(diff) * 16.0 / 15.0 / scale), rel=1e-12)
+    assert stats[2] > 0.0 and list(stats[3:]) == [1.0, 1.0]
+    for bad in (math.nan, math.inf, -math.inf):
+        probe.args[fun.index_in("x")][3] = bad  # the speed: every rate depends on it
+        assert list(probe()[2][3:]) == [0.0, 0.0]
 
 
 def _synthetic_monitor(duration=20.0):
