@@ -32,6 +32,11 @@ def _peak(values: np.ndarray) -> float:
     return float(max(values.max(), -values.min())) if values.size else -math.inf
 
 
+def _row_peaks(block: np.ndarray) -> list[float]:
+    """max |x| of each row of *block* (NaN propagates)."""
+    return np.maximum(block.max(axis=1), -block.min(axis=1)).tolist()  # type: ignore[no-any-return]
+
+
 def _squares(values: np.ndarray) -> float:
     return float(np.einsum("i,i->", values, values))
 
@@ -46,14 +51,13 @@ class _Stat:
         self.squares = 0.0
         self.count = 0
 
-    def add(self, values: np.ndarray, rms: bool = True) -> None:
-        if values.size == 0:
+    def merge(self, peak: float, squares: float, count: int) -> None:
+        """Add *count* samples given by their max |x| and Σx² (NaN propagates)."""
+        if count == 0:
             return
-        peak = _peak(values)
         self.peak = math.nan if math.isnan(peak) or math.isnan(self.peak) else max(self.peak, peak)
-        if rms:
-            self.squares += _squares(values)
-        self.count += values.size
+        self.squares += squares
+        self.count += count
 
     def max(self) -> float:
         return self.peak if self.count else math.nan
@@ -161,18 +165,34 @@ class MetricsAccumulator:
         """
         if t.size == 0:
             return
-        s = self._s
-        ex, ey, eth = errors[:, 0], errors[:, 1], errors[:, 2]
-        ep = np.sqrt(ex * ex + ey * ey)
+        s, n = self._s, t.size
+        # every signal as one contiguous row: each reduction is one pass over a block of rows
+        d = np.empty((10 if z2 is not None and xt is not None else 8, n))
+        d[0:3] = errors[:, :3].T  # e_x, e_y, e_θ
+        np.multiply(d[0], d[0], out=d[3])
+        d[3] += d[1] * d[1]
+        np.sqrt(d[3], out=d[3])  # e_p
+        np.subtract(states[:, 3], refs[:, 3], out=d[4])
+        np.subtract(states[:, 4], refs[:, 4], out=d[5])
+        if commands is not None:
+            np.subtract(commands[:, 0], states[:, 3], out=d[6])
+            np.subtract(commands[:, 1], states[:, 4], out=d[7])
+        else:
+            d[6:8] = 0.0
+        peaks = _row_peaks(d[0:4])  # e_x, e_y, e_θ, e_p
+        sq = np.einsum("ij,ij->i", d[1:8], d[1:8])  # e_y, e_θ, e_p, dv, dw, cv, cw
+        s["ex"].merge(peaks[0], 0.0, n)
+        s["ey"].merge(peaks[1], sq[0], n)
+        s["eth"].merge(peaks[2], sq[1], n)
+        s["ep"].merge(peaks[3], sq[2], n)
+        s["dv"].merge(0.0, sq[3], n)
+        s["dw"].merge(0.0, sq[4], n)
         k = _steady_start(t, self.t0, self.settle_time)
-        s["ep"].add(ep)
-        s["ey"].add(ey)
-        s["ex"].add(ex, rms=False)
-        s["eth"].add(eth)
-        s["ep_ss"].add(ep[k:])
-        s["ey_ss"].add(ey[k:], rms=False)
-        s["dv"].add(states[:, 3] - refs[:, 3])
-        s["dw"].add(states[:, 4] - refs[:, 4])
+        if k < n:
+            ep_ss, ey_ss = d[3, k:], d[1, k:]
+            s["ep_ss"].merge(_peak(ep_ss), _squares(ep_ss), n - k)
+            s["ey_ss"].merge(_peak(ey_ss), 0.0, n - k)
+        ep, ey = d[3], d[1]
         self._final = float(ep[-1])
         if self._e0 is None:
             self._e0 = float(ey[0])
@@ -182,13 +202,17 @@ class MetricsAccumulator:
         self._add_itae(t, ep)
         if z2 is not None and xt is not None:
             self._estimation = True
+            np.subtract(z2[:, 0], xt[:, 0], out=d[8])
+            np.subtract(z2[:, 1], xt[:, 1], out=d[9])
             for part in self._kept(t):
-                s["est"].add(z2[part, 0] - xt[part, 0])
-                s["est_w"].add(z2[part, 1] - xt[part, 1], rms=False)
+                block = d[8:10, part]
+                peak = _row_peaks(block)
+                s["est"].merge(peak[0], _squares(block[0]), block.shape[1])
+                s["est_w"].merge(peak[1], 0.0, block.shape[1])
         if commands is not None:
             self._commands = True
-            s["cv"].add(commands[:, 0] - states[:, 3])
-            s["cw"].add(commands[:, 1] - states[:, 4])
+            s["cv"].merge(0.0, sq[5], n)
+            s["cw"].merge(0.0, sq[6], n)
 
     def _add_itae(self, t: np.ndarray, ep: np.ndarray) -> None:
         g = (t - self.t0) * ep

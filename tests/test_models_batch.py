@@ -176,7 +176,11 @@ def test_streaming_metrics_equal_tracking_metrics(offset, spec):
             assert (got[name] is None) == (value is None), name
             if value is not None:
                 assert _rel(got[name], value) < 1e-12 or abs(got[name] - value) < 1e-300, (parts, name)
-    assert _rel(res.metrics.itae_position, ref["itae_position"]) < 1e-12  # what simulate reports
+    reported = res.metrics.to_dict()  # what simulate reports
+    for name, value in ref.items():
+        assert (reported[name] is None) == (value is None), name
+        if value is not None:
+            assert _rel(reported[name], value) < 1e-12 or abs(reported[name] - value) < 1e-300, name
 
 
 def test_simulator_is_cached_by_identity_and_content(monkeypatch):
