@@ -198,7 +198,9 @@ class DivergenceMonitor:
     method : str
         ``"rk4"``, ``"cvodes"``, ... (the hint of the message).
     probe : casadi.Function, optional
-        ``(x, t, p, noise[, applied]) -> (J, d)`` (Jacobian, step-doubling difference).
+        :func:`~.step_checks.probe_function`'s Function: named inputs ``x, t, p, noise[,
+        applied], scale`` and outputs ``J, d, stats`` (Jacobian, step-doubling difference,
+        norms and finiteness flags).
     p : ndarray, optional
         Parameter vector of the run (for *probe*).
     options : MonitorOptions, optional
