@@ -289,6 +289,7 @@ def simulate(
             raise ModelError(f"simulator was built for dt={sim.dt:g}, not {dt:g}")
         return _simulate_fixed(loop, sim, x0, p, n_steps, seed, options, meta)
     wall = cvodes_wall_time() if wall_time is None else require_positive("wall_time", wall_time)
+    rtol, atol = require_positive("rtol", rtol), require_positive("atol", atol)
     meta.update(rtol=rtol, atol=atol, max_steps=int(max_steps))
     return _simulate_cvodes(
         loop, x0, p, n_steps, dt, (rtol, atol), (int(max_steps), wall), options, meta, compile
