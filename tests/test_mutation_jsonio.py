@@ -1,0 +1,95 @@
+"""Tests written against mutants of ``dmeda_ctrl/io/jsonio.py`` (docs/testing.rst).
+
+Cross-check: the converted value parsed back by the standard library's ``json`` equals
+the expected plain-Python value, type by type.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.metadata
+import json
+import math
+import platform
+from pathlib import PurePosixPath
+
+import numpy as np
+import pytest
+
+from dmeda_ctrl import __version__
+from dmeda_ctrl.io import jsonio
+from dmeda_ctrl.io.jsonio import JSON_SCHEMA, dumps_json, to_jsonable, versions
+
+
+def test_schema_version_is_one():
+    assert JSON_SCHEMA == 1
+
+
+def test_versions_name_each_package_or_none(monkeypatch):
+    v = versions()
+    assert list(v) == ["dmeda_ctrl", "casadi", "control", "fmpy", "numpy", "scipy", "python"]
+    assert v["dmeda_ctrl"] == __version__ and v["python"] == platform.python_version()
+    assert v["numpy"] == importlib.metadata.version("numpy")
+
+    def missing(name):
+        if name == "fmpy":
+            raise importlib.metadata.PackageNotFoundError(name)
+        return "9.9"
+
+    monkeypatch.setattr(jsonio.importlib.metadata, "version", missing)
+    v = versions()
+    assert v["fmpy"] is None and v["casadi"] == "9.9" and v["scipy"] == "9.9"
+
+
+@pytest.mark.parametrize(
+    "value, expected",
+    [(1.5, 1.5), (-0.0, -0.0), (math.inf, "inf"), (-math.inf, "-inf"), (math.nan, None), (1e308, 1e308)],
+)
+def test_floats_follow_the_infinity_convention(value, expected):
+    for v in (value, np.float64(value), np.float32(value) if abs(value) < 1e38 else value):
+        out = to_jsonable(v)
+        assert out == expected or (expected is None and out is None)
+        assert type(out) is type(expected)
+
+
+@dataclasses.dataclass
+class _Thing:
+    a: int
+
+    def to_dict(self):
+        return {"a": np.int64(self.a), "t": (np.bool_(True), complex(2.0, -math.inf))}
+
+
+def test_containers_numpy_paths_and_to_dict():
+    obj = {
+        1: np.arange(3, dtype=np.int32),
+        "m": np.array([[1.5, np.nan], [np.inf, -2.0]]),
+        "b": [np.bool_(False), True, np.False_],
+        "i": np.uint8(7),
+        "c": complex(-1.0, 0.5),
+        "p": PurePosixPath("/tmp/x.csv"),
+        "d": _Thing(4),
+        "s": "text",
+        "n": None,
+    }
+    out = to_jsonable(obj)
+    assert out == {
+        "1": [0, 1, 2],
+        "m": [[1.5, None], ["inf", -2.0]],
+        "b": [False, True, False],
+        "i": 7,
+        "c": [-1.0, 0.5],
+        "p": "/tmp/x.csv",
+        "d": {"a": 4, "t": [True, [2.0, "-inf"]]},
+        "s": "text",
+        "n": None,
+    }
+    assert type(out["i"]) is int and type(out["b"][0]) is bool and type(out["d"]["a"]) is int
+    assert type(out["1"][0]) is int
+    assert json.loads(dumps_json(obj)) == out
+
+
+def test_dumps_json_is_strict_and_indents_on_request():
+    assert dumps_json({"a": [1, 2]}) == '{"a": [1, 2]}'
+    assert dumps_json({"a": 1}, indent=2) == '{\n  "a": 1\n}'
+    assert dumps_json([math.nan, math.inf]) == '[null, "inf"]'
