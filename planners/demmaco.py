@@ -198,7 +198,8 @@ class DEMMACOPlanner(Planner):
         while not term.done(gen, since, time.perf_counter() - t0, colony.walks, colony.best_length):
             gen += 1
             before = colony.best_length
-            if not self._generation(colony, pop, fit, (gen - 1) / max(generations - 1, 1), rng):
+            frac = min((gen - 1) / max(generations - 1, 1), 1.0)  # a partial last generation stays at 1
+            if not self._generation(colony, pop, fit, frac, rng):
                 return RawPlan(empty, iterations=gen, history=history, pheromone=colony.tau)
             history.append(colony.best_length)
             walks.append(colony.walks)
