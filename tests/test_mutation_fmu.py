@@ -10,11 +10,14 @@ indices to variables) and with ElementTree for the exact attribute text.
 from __future__ import annotations
 
 import datetime as dt
+import math
 import re
+import shutil
 import xml.etree.ElementTree as ET
 import zipfile
 
 import casadi as ca
+import numpy as np
 import pytest
 from fmpy import read_model_description
 
@@ -317,7 +320,7 @@ def test_an_fmu_without_me_or_cs(tmp_path):
 
 def test_check_members_normalises_backslashes_and_refuses_nul():
     check_members(["a", "b/c", "ab:c.txt", "sources/fmi3.c"])  # one character; a colon not at [1]
-    for bad in ["..\\evil.txt", "resources\\..\\..\\evil", "C:\\evil.txt", "d:evil", "\\abs", "a\x00b"]:
+    for bad in ["..\\evil.txt", "resources\\..\\..\\evil", "C:\\evil.txt", "d:evil", "c:", "\\abs", "a\x00b"]:
         with pytest.raises(FMUInputError, match=r"^arc: unsafe archive member"):
             check_members(["ok.txt", bad], "arc")
 
@@ -363,6 +366,18 @@ def test_decode_error_messages_and_failed_extraction_leave_nothing(tmp_path, mon
         ):
             open_fmu(fmu, workdir=work)
     assert not list(work.iterdir())
+
+    def stuck_rmtree(path, ignore_errors=False, onerror=None):  # a folder that cannot be removed
+        if not ignore_errors:
+            raise PermissionError(f"cannot remove {path}")
+
+    with monkeypatch.context() as m:  # a failing clean-up must not hide the archive's error
+        m.setattr(zipfile.ZipFile, "extractall", truncated)
+        m.setattr(reader.shutil, "rmtree", stuck_rmtree)
+        with pytest.raises(FMUInputError, match=r"\(EOFError: stream ended early\)$"):
+            open_fmu(fmu, workdir=work)
+    for left in work.iterdir():
+        shutil.rmtree(left)
 
     def no_rename(src, dst):
         raise PermissionError("rename refused")
@@ -432,3 +447,93 @@ def test_inspect_checks_crcs_only_when_validating(tmp_path):
     assert inspect_fmu(fmu, validate=False)["fmi_version"] == "3.0"
     with pytest.raises(FMUInputError, match=r"CRC mismatch in member 'resources/data.txt'"):
         inspect_fmu(fmu, validate=True)
+
+
+def test_ratio_is_uncompressed_over_compressed_size(tmp_path, monkeypatch):
+    """The limit compares file_size / compress_size of the member itself: a limit just below
+    the member's ratio refuses it, one just above accepts it."""
+    from dmeda_ctrl.errors import LimitError
+    from dmeda_ctrl.fmu.reader import RATIO_MIN_BYTES, check_archive_sizes
+
+    path = tmp_path / "r.zip"
+    data = np.random.default_rng(0).integers(0, 2, RATIO_MIN_BYTES + 5, dtype=np.uint8).tobytes()
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("m", data)  # one bit of entropy a byte: a ratio of about 6
+    with zipfile.ZipFile(path) as zf:
+        info = zf.getinfo("m")
+        ratio = info.file_size / info.compress_size
+        below = math.floor(0.75 * ratio)  # the limit is a whole number
+        assert ratio / 2 < below < ratio
+        monkeypatch.setenv("DMEDA_MAX_FMU_RATIO", str(below))
+        with pytest.raises(LimitError, match=r"member 'm' \(compression ratio\)"):
+            check_archive_sizes(zf)
+        monkeypatch.setenv("DMEDA_MAX_FMU_RATIO", str(math.ceil(ratio)))
+        assert check_archive_sizes(zf) == RATIO_MIN_BYTES + 5
+
+
+def test_handle_repr_close_after_external_removal_and_no_second_delete(tmp_path):
+    fmu = _fake_fmu(tmp_path / "f.fmu")
+    work = tmp_path / "work"
+    work.mkdir()
+    h = open_fmu(fmu, workdir=work)
+    text = repr(h)
+    assert "f.fmu" in text and "variables" not in text and "_root" not in text  # short repr
+    root = h.directory.parent
+    shutil.rmtree(root)  # someone else removed it: close() is still quiet
+    h.close()
+    root.mkdir()  # a new folder at the same place is not the handle's to delete
+    h.close()
+    assert root.is_dir()
+
+
+def test_open_is_lenient_about_the_schema_and_inspect_validates_by_default(tmp_path):
+    """open_fmu reads a modelDescription that breaks the XSD (an unknown attribute) as long as it
+    parses; inspect_fmu checks CRCs unless told not to."""
+    fmu = _fake_fmu(tmp_path / "f.fmu")
+    loose = tmp_path / "loose.fmu"
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(loose, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info.filename)
+            if info.filename == "modelDescription.xml":
+                data = data.replace(b"<fmiModelDescription ", b'<fmiModelDescription vendorFlag="1" ', 1)
+            zout.writestr(info.filename, data)
+    with pytest.raises(Exception):
+        read_model_description(str(loose), validate=True)
+    with open_fmu(loose, workdir=tmp_path) as h:
+        assert h.model_identifier == "osc"
+    checked = inspect_fmu(loose)  # FMPy's validation reports the schema problem
+    assert not checked["valid"] and any("vendorFlag" in p for p in checked["problems"])
+    assert inspect_fmu(loose, validate=False)["problems"] == []
+    crc = tmp_path / "crc.fmu"
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(crc, "w") as zout:
+        for info in zin.infolist():
+            zout.writestr(info.filename, zin.read(info.filename))
+        zout.writestr("resources/data.txt", b"A" * 512)
+    raw = bytearray(crc.read_bytes())
+    raw[raw.rfind(b"A" * 512) + 7] = ord("B")
+    crc.write_bytes(bytes(raw))
+    with pytest.raises(FMUInputError, match="CRC mismatch"):
+        inspect_fmu(crc)
+
+
+def test_forged_zero_compressed_size_is_a_ratio_of_the_whole_size(monkeypatch):
+    """A forged central directory may declare 0 compressed bytes: no ZeroDivisionError, the
+    ratio is taken over one byte (2**20 for a 1 MiB member)."""
+    from dmeda_ctrl.errors import LimitError
+    from dmeda_ctrl.fmu.reader import check_archive_sizes
+
+    class Forged:
+        def __init__(self, compress_size):
+            info = zipfile.ZipInfo("forged.bin")
+            info.file_size, info.compress_size = 1 << 20, compress_size
+            self.infos = [info]
+
+        def infolist(self):
+            return self.infos
+
+    for declared in (0, 1):
+        monkeypatch.setenv("DMEDA_MAX_FMU_RATIO", str((1 << 20) - 1))
+        with pytest.raises(LimitError, match=r"forged.bin. \(compression ratio\) needs 1.05e\+06 times"):
+            check_archive_sizes(Forged(declared))
+        monkeypatch.setenv("DMEDA_MAX_FMU_RATIO", str(1 << 20))
+        assert check_archive_sizes(Forged(declared)) == 1 << 20
