@@ -76,6 +76,8 @@ def test_astar_and_dijkstra_expand_exactly_the_cells_the_theory_says(shape, dens
         ((9, 12), (0, 0), (11, 4)),
         ((9, 12), (10, 8), (1, 2)),
         ((9, 12), (3, 0), (3, 8)),
+        ((9, 12), (8, 5), (0, 0)),  # goal index 0 is a goal, not the "no goal" sentinel
+        ((6, 7, 8), (5, 6, 4), (0, 0, 0)),
         ((6, 7, 8), (0, 0, 0), (7, 3, 5)),
         ((6, 7, 8), (6, 6, 1), (0, 2, 4)),
     ],
