@@ -340,7 +340,7 @@ def speed_benchmark(
     duration: float = 60.0,
     dt: float = 1e-3,
     quick: bool = False,
-    repeats: int = 5,
+    repeats: int = 15,
     track_duration: float = 600.0,
     batch_runs: int = 16,
 ) -> dict[str, Any]:
