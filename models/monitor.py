@@ -59,6 +59,7 @@ import operator
 import time
 import weakref
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -411,12 +412,17 @@ class DivergenceMonitor:
         iv, iw = self.velocity
         self._growth(times, lo[iv], hi[iv], lo[iw], hi[iw])
 
+    def _outside(self, cols: Iterable[int], lo: list[float], hi: list[float]) -> bool:
+        """Is a column's range [lo, hi] outside its limits (:meth:`_limit_vectors`)?"""
+        return any(lo[c] < self._lo[c] or hi[c] > self._hi[c] for c in cols)
+
     def _limits(self, times: np.ndarray, states: np.ndarray, lo: list[float], hi: list[float]) -> None:
+        """Fail with the first violated limit (position, then speeds, then other states)."""
         b = self.bounds
         ix, iy = self.position
         x0, x1, y0, y1 = b.box
         d = b.position
-        if lo[ix] < x0 - d or hi[ix] > x1 + d or lo[iy] < y0 - d or hi[iy] > y1 + d:
+        if self._outside((ix, iy), lo, hi):
 
             def far(s: np.ndarray) -> np.ndarray:
                 dx = np.maximum(np.maximum(x0 - s[:, ix], s[:, ix] - x1), 0.0)
@@ -433,13 +439,13 @@ class DivergenceMonitor:
             (self.velocity[0], b.speed, "speed |v|", "m/s"),
             (self.velocity[1], b.yaw_rate, "yaw rate |omega|", "rad/s"),
         ):
-            if max(hi[col], -lo[col]) > bound:
+            if self._outside((col,), lo, hi):
                 k = self._first(states, lambda s, c=col, lim=bound: np.abs(s[:, c]) > lim)
                 self.fail(
                     float(times[k]),
                     f"{label} = {abs(states[k, col]):.3g} {unit} beyond the bound {bound:.3g} {unit}",
                 )
-        if self._others and max(max(hi[i], -lo[i]) for i in self._others) > b.state:
+        if self._outside(self._others, lo, hi):
             k = self._first(states, lambda s: (np.abs(s[:, self.others]) > b.state).any(axis=1))
             j = int(self.others[np.argmax(np.abs(states[k, self.others]))])
             self.fail(float(times[k]), f"state {j} = {states[k, j]:.3g} beyond the bound {b.state:.3g}")
@@ -513,16 +519,16 @@ class DivergenceMonitor:
             eig = np.linalg.eigvals(jac.reshape(n, n, order="F")) if finite else np.array([complex(np.inf)])
             rho = float(np.max(np.abs(eig)))
             self._eig = eig
-        self.max_dt_rho = max(self.max_dt_rho, self.dt * rho)
+        self.max_dt_rho = max(self.max_dt_rho, dt * rho)
         bad = np.zeros(0, dtype=bool)
         if eig.size:
-            bad = unstable_modes(self.dt, eig) if np.isfinite(eig).all() else np.ones(eig.size, dtype=bool)
+            bad = unstable_modes(dt, eig) if np.isfinite(eig).all() else np.ones(eig.size, dtype=bool)
         if bad.any():
             lam = eig[bad][np.argmax(np.abs(eig[bad]))] if np.isfinite(eig).all() else complex(np.inf)
-            amp = float(np.abs(rk4_amplification(self.dt * lam))) if np.isfinite(lam) else math.inf
+            amp = float(np.abs(rk4_amplification(dt * lam))) if np.isfinite(lam) else math.inf
             self.fail(
                 t,
-                f"fixed-step RK4 is unstable at dt = {self.dt:g} s: dt·ρ(J) = {self.dt * rho:.3g}, "
+                f"fixed-step RK4 is unstable at dt = {dt:g} s: dt·ρ(J) = {dt * rho:.3g}, "
                 f"eigenvalue {lam:.4g} 1/s gives |R(dt·λ)| = {amp:.3g} > 1",
                 numerical=True,
             )
@@ -532,7 +538,7 @@ class DivergenceMonitor:
             self.fail(
                 t,
                 f"step-doubling error estimate {err:.3g} per step exceeds {self.options.step_tolerance:g} "
-                f"(dt·ρ(J) = {self.dt * rho:.3g})",
+                f"(dt·ρ(J) = {dt * rho:.3g})",
                 numerical=True,
             )
 

@@ -169,6 +169,29 @@ def test_growth_and_non_finite_are_detected_in_chunks():
     assert info.value.t == pytest.approx(t[1234])
 
 
+@pytest.mark.parametrize(
+    "column, value, message",
+    [
+        (3, 40.0, r"speed \|v\| = 40 m/s beyond the bound 15 m/s"),
+        (3, -40.0, r"speed \|v\| = 40 m/s beyond the bound 15 m/s"),
+        (4, 30.0, r"yaw rate \|omega\| = 30 rad/s beyond the bound 20 rad/s"),
+        (6, 3e8, r"state 6 = 3e\+08 beyond the bound 1e\+08"),
+        (6, -1.5e8, r"state 6 = -1.5e\+08 beyond the bound 1e\+08"),
+    ],
+)
+def test_each_bound_is_named_at_its_first_violating_sample(column, value, message):
+    """On the line, one state pushed beyond its bound from sample 321 on: the message names
+    that bound and the time is that sample's (speed 10·0.5 + 10, yaw rate 10·0 + 20)."""
+    loop, mon = _synthetic_monitor()
+    t = np.arange(0.0, 5.0, 1e-2)
+    x = np.tile(loop.x0(), (t.size, 1))
+    x[:, 0], x[:, 3] = 0.5 * t, 0.5
+    x[321:, column] = value
+    with pytest.raises(DivergenceError, match=message) as info:
+        mon.check_chunk(t, x)
+    assert info.value.t == pytest.approx(t[321])
+
+
 def test_check_sample_api_for_sample_by_sample_paths():
     loop = closed_loop(reference="circle")
     res = simulate(loop, 3.0, 1e-3, monitor=False)
