@@ -22,6 +22,22 @@ from dmeda_ctrl.models.monitor import MonitorOptions
 from dmeda_ctrl.models.simulate import check_run, cvodes_wall_time, simulate
 
 
+def _dop853_reference(loop, times, x0, edges):
+    """States at *times* from one scipy DOP853 run (rtol 1e-11) per smooth interval between
+    the *edges* (jump times, with the run's start and end), each started from the last."""
+    x, ref = x0, [x0]
+    for a, b in zip(edges[:-1], edges[1:]):
+        grid = times[(times > a + 1e-12) & (times <= b + 1e-12)]
+        end = max(b, grid[-1]) if grid.size else b  # the last sample may sit 1e-16 after the edge
+        t_eval = np.append(grid, end) if not grid.size or grid[-1] < end else grid
+        sol = solve_ivp(
+            lambda tt, s: loop.rhs(s, tt), (a, end), x, "DOP853", t_eval=t_eval, rtol=1e-11, atol=1e-12
+        )
+        ref.extend(sol.y.T[: grid.size])
+        x = sol.y[:, -1]
+    return np.array(ref)
+
+
 def test_cvodes_wall_time_from_the_environment(monkeypatch):
     monkeypatch.delenv("DMEDA_CVODES_WALL_TIME", raising=False)
     assert cvodes_wall_time() == 600.0
@@ -175,17 +191,8 @@ def test_cvodes_across_steps_matches_solve_ivp():
     loop = closed_loop(reference="circle", disturbance_spec=dist)
     res = simulate(loop, 1.2, 0.01, method="cvodes", initial_offset=0.1, rtol=1e-10, atol=1e-12)
     assert res.t.size == 121
-    x, ref = loop.x0(0.1), [loop.x0(0.1)]
-    edges = [0.0, 0.35, 0.8, 1.2]
-    for a, b in zip(edges[:-1], edges[1:]):
-        grid = res.t[(res.t > a + 1e-12) & (res.t <= b + 1e-12)]
-        end = max(b, grid[-1])  # the last sample may sit 1e-16 after the edge
-        sol = solve_ivp(
-            lambda t, s: loop.rhs(s, t), (a, end), x, "DOP853", t_eval=grid, rtol=1e-11, atol=1e-12
-        )
-        ref.extend(sol.y.T)
-        x = sol.y[:, -1]
-    np.testing.assert_allclose(res.states, np.array(ref), rtol=1e-6, atol=1e-6)
+    ref = _dop853_reference(loop, res.t, loop.x0(0.1), [0.0, 0.35, 0.8, 1.2])
+    np.testing.assert_allclose(res.states, ref, rtol=1e-6, atol=1e-6)
 
 
 @pytest.mark.parametrize("dt, size", [(1e-4, 500), (1e-3, 500), (0.01, 50), (0.3, 2), (2.0, 1)])
@@ -382,16 +389,8 @@ def test_cvodes_from_a_reference_starting_at_t0_2(monkeypatch):
         return real(*args)
 
     res = simulate(loop, 1.0, 0.01, method="cvodes", initial_offset=0.2, rtol=1e-10, atol=1e-12)
-    ivp = solve_ivp(
-        lambda tt, s: loop.rhs(s, tt),
-        (2.0, res.t[-1]),
-        loop.x0(0.2),
-        "DOP853",
-        t_eval=res.t,
-        rtol=1e-11,
-        atol=1e-12,
-    )
-    np.testing.assert_allclose(res.states, ivp.y.T, rtol=1e-6, atol=1e-6)
+    ref = _dop853_reference(loop, res.t, loop.x0(0.2), [2.0, float(res.t[-1])])
+    np.testing.assert_allclose(res.states, ref, rtol=1e-6, atol=1e-6)
     monkeypatch.setattr(sim_mod, "_cvodes_piece", counting)
     simulate(loop, 1.0, 0.01, method="cvodes", initial_offset=0.2)
     assert calls == [2.0, 2.5]
@@ -412,16 +411,8 @@ def test_jump_times_at_the_start_and_the_end_are_not_inside_the_run():
     dist = DisturbanceSpec("edges", step(1.0, 0.0, "accel_v") + step(-2.0, 0.3, "accel_v"), True)
     loop = closed_loop(reference="line", disturbance_spec=dist)
     res = simulate(loop, 0.3, 0.01, method="cvodes", initial_offset=0.1, rtol=1e-10, atol=1e-12)
-    ivp = solve_ivp(
-        lambda tt, s: loop.rhs(s, tt),
-        (0.0, res.t[-1]),
-        loop.x0(0.1),
-        "DOP853",
-        t_eval=res.t,
-        rtol=1e-11,
-        atol=1e-12,
-    )
-    np.testing.assert_allclose(res.states, ivp.y.T, rtol=1e-6, atol=1e-6)
+    ref = _dop853_reference(loop, res.t, loop.x0(0.1), [0.0, float(res.t[-1])])
+    np.testing.assert_allclose(res.states, ref, rtol=1e-6, atol=1e-6)
 
 
 def test_jump_times_off_the_grid_and_closer_than_dt():
@@ -430,17 +421,8 @@ def test_jump_times_off_the_grid_and_closer_than_dt():
     dist = DisturbanceSpec("close", step(3.0, 0.105, "accel_v") + step(-3.0, 0.107, "accel_omega"), True)
     loop = closed_loop(reference="line", disturbance_spec=dist)
     res = simulate(loop, 0.3, 0.01, method="cvodes", initial_offset=0.1, rtol=1e-10, atol=1e-12)
-    x, ref = loop.x0(0.1), [loop.x0(0.1)]
-    for a, b in ((0.0, 0.105), (0.105, 0.107), (0.107, 0.3)):
-        grid = res.t[(res.t > a) & (res.t <= b + 1e-12)]
-        end = max(b, grid[-1]) if grid.size else b
-        t_eval = np.append(grid, end) if not grid.size or grid[-1] < end else grid
-        sol = solve_ivp(
-            lambda tt, s: loop.rhs(s, tt), (a, end), x, "DOP853", t_eval=t_eval, rtol=1e-11, atol=1e-12
-        )
-        ref.extend(sol.y.T[: grid.size])
-        x = sol.y[:, -1]
-    np.testing.assert_allclose(res.states, np.array(ref), rtol=1e-6, atol=1e-6)
+    ref = _dop853_reference(loop, res.t, loop.x0(0.1), [0.0, 0.105, 0.107, 0.3])
+    np.testing.assert_allclose(res.states, ref, rtol=1e-6, atol=1e-6)
 
 
 def test_wall_time_is_checked_between_pieces_only():
@@ -485,14 +467,5 @@ def test_a_piece_holding_exactly_its_size_still_ends_at_the_jump_time():
     dist = DisturbanceSpec("late", step(4.0, 0.505, "accel_v"), True)
     loop = closed_loop(reference="line", disturbance_spec=dist)
     res = simulate(loop, 0.7, 0.01, method="cvodes", initial_offset=0.1, rtol=1e-10, atol=1e-12)
-    x, ref = loop.x0(0.1), [loop.x0(0.1)]
-    for a, b in ((0.0, 0.505), (0.505, float(res.t[-1]))):
-        grid = res.t[(res.t > a) & (res.t <= b + 1e-12)]
-        end = max(b, grid[-1])
-        t_eval = np.append(grid, end) if grid[-1] < end else grid
-        sol = solve_ivp(
-            lambda tt, s: loop.rhs(s, tt), (a, end), x, "DOP853", t_eval=t_eval, rtol=1e-11, atol=1e-12
-        )
-        ref.extend(sol.y.T[: grid.size])
-        x = sol.y[:, -1]
-    np.testing.assert_allclose(res.states, np.array(ref), rtol=1e-6, atol=1e-6)
+    ref = _dop853_reference(loop, res.t, loop.x0(0.1), [0.0, 0.505, float(res.t[-1])])
+    np.testing.assert_allclose(res.states, ref, rtol=1e-6, atol=1e-6)
