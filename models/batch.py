@@ -38,7 +38,7 @@ from dmeda_ctrl.options import require_int
 from dmeda_ctrl.rng import make_rng
 
 from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
-from .fixed_step import FixedStepSimulator, fixed_step_simulator, initial_state, point
+from .fixed_step import FixedStepSimulator, fixed_step_simulator, initial_state
 from .metrics import TrackingMetrics
 from .monitor import DivergenceMonitor, MonitorOptions, divergence_monitor
 from .run_metrics import MetricsAccumulator
@@ -230,24 +230,17 @@ class _Group:
     def __init__(self, sim: FixedStepSimulator, size: int) -> None:
         m = sim.steps_per_chunk
         self.sim, self.size, self.m = sim, size, m
-        self.fun = sim.mapped(size)
+        self.run = sim.evaluator(size)
         self.x = np.zeros((size, sim.n_state))
         self.x_next = np.zeros((size, sim.n_state))
-        self.p = np.zeros((size, self.fun.size1_in(2)))
+        self.p = np.zeros((size, sim.n_parameters))
         self.noise = np.zeros((size * m, 2))
         self.rec = {name: np.zeros((size * m, width)) for name, width in sim.groups}
+        self.records = list(self.rec.values())
         self.extremes = np.zeros((3 * size, sim.n_record))
-        self.buf, self.evaluate = self.fun.buffer()
 
     def call(self, times: np.ndarray) -> None:
-        b = self.buf
-        for i, a in enumerate((self.x, times, self.p, self.noise)):
-            point(b.set_arg, i, a)
-        point(b.set_res, 0, self.x_next)
-        for i, r in enumerate(self.rec.values()):
-            point(b.set_res, i + 1, r)
-        point(b.set_res, len(self.rec) + 1, self.extremes)
-        self.evaluate()
+        self.run(self.x, times, self.p, self.noise, self.x_next, self.records, self.extremes)
         self.x, self.x_next = self.x_next, self.x
 
 

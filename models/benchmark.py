@@ -4,9 +4,11 @@
 seconds at ``dt`` and times, in one process:
 
 1. compilation into a fresh cache, and loading the compiled simulator from disk;
-2. *integration alone*: the bare RK4 state integration (a ``mapaccum`` chunk of the RK4
-   step that records nothing but the states, native code) — the reference of every ratio;
-3. the simulator's recording chunk (states + every output per step, in the compiled graph);
+2. *integration alone*: the bare RK4 state integration — the RK4 step's generated code in
+   the native loop of :mod:`.native_chunk`, recording nothing but the states — the
+   reference of every ratio; beside it the same integration as a compiled ``mapaccum``
+   chunk (the fastest bare integration CasADi builds by itself);
+3. the simulator's recording chunk (states + every output per step, as ``simulate`` runs it);
 4. repeated :func:`~.simulate.simulate` with and without the divergence monitor (the
    simulator is cached: no rebuild), so outputs, metrics and monitor each get their share;
 5. ``dmeda track`` end to end on a long run in a fresh process (start-up included), and
@@ -39,13 +41,15 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from dmeda_ctrl.config import Config, ESOGains
+from dmeda_ctrl.errors import ModelError
 
 from .batch import simulate_batch
 from .closed_loop import closed_loop
-from .compiled import compile_function
+from .compiled import compile_function, compile_source
 from .evaluate import call_into
 from .fixed_step import clear_cache, fixed_step_simulator, initial_state, integrate
 from .integrators import rk4_step
+from .native_chunk import NATIVE_FLAGS, ChunkGroup, NativeChunk, chunk_source, load_chunk
 from .reference import circle_reference
 from .simulate import simulate
 
@@ -159,6 +163,34 @@ def _plain_chunk(loop: Any, dt: float, m: int) -> Any:
     return compile_function(ca.Function("plain_chunk", [xs, ts, ps, ns], [xall])).function
 
 
+def _plain_native(loop: Any, dt: float, m: int) -> NativeChunk | None:
+    """The bare RK4 state integration over *m* steps in the native loop (None: no compiler)."""
+    step = rk4_step(loop.f_noisy, dt)
+    n = loop.n_states
+    groups = [ChunkGroup("states", "x", 0, n)]
+    found = compile_source(
+        "plain_native", f"plain|{step.serialize()}", lambda: chunk_source(step, groups, n), NATIVE_FLAGS
+    )
+    if isinstance(found, str):
+        return None
+    return load_chunk(found[0], n, int(loop.p0.size), groups, n, m)
+
+
+def _run_plain_native(
+    chunk: NativeChunk, x0: np.ndarray, p: np.ndarray, n_steps: int, dt: float
+) -> np.ndarray:
+    m = chunk.steps
+    n_chunks = -(-n_steps // m)
+    out = np.empty((n_chunks * m + 1, x0.size))  # row k: the state at the start of step k
+    nz = np.zeros((m, 2))
+    x = np.array(x0, dtype=float)
+    for c in range(n_chunks):
+        k0 = c * m
+        chunk(1, x, dt * np.arange(k0, k0 + m, dtype=float), p, nz, out[k0 + m], [out[k0 : k0 + m]], None)
+        x = out[k0 + m].copy()
+    return out[: n_steps + 1]
+
+
 def _run_plain(chunk: Any, x0: np.ndarray, p: np.ndarray, n_steps: int, dt: float) -> np.ndarray:
     m = chunk.size2_in(1)
     n_chunks = -(-n_steps // m)
@@ -194,17 +226,26 @@ def _simulation_times(loop: Any, duration: float, dt: float, repeats: int) -> di
     x0, p = loop.x0(), loop.p0
     n_steps = int(round(duration / dt))
     plain = _plain_chunk(loop, dt, sim.steps_per_chunk)
+    native = _plain_native(loop, dt, sim.steps_per_chunk)
     start = initial_state(loop, sim, x0, p)
+    fns: dict[str, Callable[[], Any]] = {
+        "integration_mapaccum": lambda: _run_plain(plain, x0, p, n_steps, dt)
+    }
+    if native is not None:
+        fns["integration"] = lambda: _run_plain_native(native, x0, p, n_steps, dt)
     timed = _interleaved(
         {
-            "integration": lambda: _run_plain(plain, x0, p, n_steps, dt),
+            **fns,
             "recording": lambda: integrate(sim, start, p, n_steps + 1, loop.t0),
             "no_monitor": lambda: simulate(loop, duration, dt=dt, monitor=False),
             "simulate": lambda: simulate(loop, duration, dt=dt),
         },
         repeats,
     )
-    integ_s, states, integ_cpu = timed["integration"]
+    mapaccum_s, mapaccum_states, mapaccum_cpu = timed["integration_mapaccum"]
+    integ_s, states, integ_cpu = timed.get("integration", timed["integration_mapaccum"])
+    if not np.allclose(states, mapaccum_states, rtol=1e-9, atol=1e-12):
+        raise ModelError("the native and the mapaccum integration differ; the benchmark is void")
     rec_s, _, rec_cpu = timed["recording"]
     nomon_s, _, nomon_cpu = timed["no_monitor"]
     sim_s, res, sim_cpu = timed["simulate"]
@@ -213,6 +254,9 @@ def _simulation_times(loop: Any, duration: float, dt: float, repeats: int) -> di
         "states": states,
         "integration_s": integ_s,
         "integration_cpu_s": integ_cpu,
+        "integration_native": native is not None,
+        "integration_mapaccum_s": mapaccum_s,
+        "integration_mapaccum_cpu_s": mapaccum_cpu,
         "recording_chunk_s": rec_s,
         "recording_chunk_cpu_s": rec_cpu,
         "simulate_s": sim_s,

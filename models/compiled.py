@@ -18,6 +18,9 @@ eviction; ``dmeda cache info|clear`` shows and empties it.
 (the simulator's ``mapaccum`` chunk): the library is looked up under a *recipe* key — a
 digest of what the Function is made from (the serialised model Functions, the step, the
 builder's source) — so a cached library is loaded without building the Function at all.
+
+:func:`compile_source` compiles C written by the caller (a loop around generated code,
+loaded with :mod:`ctypes`) under the same kind of recipe key, in the same cache.
 """
 
 from __future__ import annotations
@@ -38,7 +41,14 @@ import casadi as ca
 from dmeda_ctrl import cache
 from dmeda_ctrl.errors import ModelError
 
-__all__ = ["CompiledFunction", "compile_function", "compile_cached", "cache_dir", "DEFAULT_FLAGS"]
+__all__ = [
+    "CompiledFunction",
+    "compile_function",
+    "compile_cached",
+    "compile_source",
+    "cache_dir",
+    "DEFAULT_FLAGS",
+]
 
 _CASADI_VERSION = str(getattr(ca, "__version__", "unknown"))
 #: Default compiler flags.
@@ -95,9 +105,8 @@ def _fallback(f: ca.Function, reason: str, start: float) -> CompiledFunction:
     return CompiledFunction(f, False, False, time.perf_counter() - start)
 
 
-def _build_library(f: ca.Function, code: str, cc: str, flags: tuple[str, ...], target: Path) -> str | None:
-    """Compile *code* (the C of *f*) into *target* atomically; returns an error text or None."""
-    name = f.name()
+def _build_library(name: str, code: str, cc: str, flags: tuple[str, ...], target: Path) -> str | None:
+    """Compile *code* (C defining *name*) into *target* atomically; returns an error text or None."""
     target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=target.parent, prefix=".build_") as tmp:
         src = Path(tmp) / f"{name}.c"
@@ -174,7 +183,7 @@ def compile_function(
     target = _library_path(name, "", code, cc, flags, directory)
     cached = target.is_file()
     if not cached:
-        error = _build_library(f, code, cc, flags, target)
+        error = _build_library(name, code, cc, flags, target)
         if error is not None:
             return _fallback(f, error, start)
     loaded = _load(name, target, start, cached)
@@ -221,8 +230,48 @@ def compile_cached(
     f = build()
     if f.name() != name:
         raise ModelError(f"compile_cached: build() returned {f.name()!r}, expected {name!r}")
-    error = _build_library(f, _code(f), cc, flags, target)
+    error = _build_library(name, _code(f), cc, flags, target)
     if error is not None:
         return _fallback(f, error, start)
     loaded = _load(name, target, start, False)
     return loaded if loaded is not None else _fallback(f, f"cannot load {target.name}", start)
+
+
+def compile_source(
+    name: str,
+    recipe: str,
+    make_code: Callable[[], str],
+    flags: tuple[str, ...] = DEFAULT_FLAGS,
+    directory: str | os.PathLike[str] | None = None,
+) -> tuple[Path, bool] | str:
+    """The shared library of the C code *make_code* returns, cached under *recipe*.
+
+    Parameters
+    ----------
+    name : str
+        Base name of the library file.
+    recipe : str
+        Everything the code is made from, as text (hashed with the compiler, the flags and
+        the CasADi version); *make_code* is called only when no library is cached.
+    make_code : callable
+        ``make_code() -> str``: the C source.
+    flags : tuple of str
+        Compiler flags.
+    directory : path-like, optional
+        Cache folder; default :func:`cache_dir`.
+
+    Returns
+    -------
+    (Path, bool) or str
+        The library and whether it came from the cache, or why there is none (no
+        compiler, a compilation error): the caller falls back on another path.
+    """
+    cc = _compiler()
+    if cc is None:
+        return "no C compiler found"
+    target = _library_path(name, "c", recipe, cc, flags, directory)
+    if target.is_file():
+        cache.touch(target)
+        return target, True
+    error = _build_library(name, make_code(), cc, flags, target)
+    return error if error is not None else (target, False)

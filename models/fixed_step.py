@@ -2,8 +2,13 @@
 
 Chunk
     One RK4 step Function of the closed loop (:func:`~.integrators.rk4_expr`, the one RK4
-    of the toolbox), ``mapaccum``-ed over ``steps_per_chunk`` steps and compiled to native
-    code.  The chunk *records* sample k of every step: the state ``x_k`` (with a
+    of the toolbox), run over ``steps_per_chunk`` steps.  With a C compiler the step's
+    generated code runs in the native loop of :mod:`.native_chunk`, which writes every
+    record straight into the caller's arrays; without one (or with ``compile=False``) the
+    step is ``mapaccum``-ed into a CasADi Function that runs in the virtual machine.  Both
+    are the same chunk (tested to the last bit against the compiled ``mapaccum``; the
+    ``mapaccum`` Function stays available as :attr:`FixedStepSimulator.chunk`).  The chunk
+    *records* sample k of every step: the state ``x_k`` (with a
     shift-register delay: the core states, and the delayed value applied during step k) and
     every closed-loop output at ``(x_k, t_k)``, one record output per group of
     :data:`~.closed_loop.CLOSED_LOOP_OUTPUTS` — except the groups that are copies of
@@ -11,8 +16,8 @@ Chunk
     commanded one, or the shift register's applied value) or that no result uses (``dvc``);
     :meth:`FixedStepSimulator.signals` adds those as views.  The step itself has two
     outputs, ``x_next`` and the recorded outputs stacked in one vector (every output of the
-    step costs a copy per step at each level of the ``mapaccum``, so one stacked output
-    instead of one per group saves about half of the recording's cost); the chunk takes the
+    step costs a copy per step at each level of a ``mapaccum``, so one stacked output
+    instead of one per group saves about half of its recording cost); the chunk takes the
     states from the accumulated ``x_next`` of the step before and splits the stack into the
     groups, once per chunk.  The outputs share their subexpressions with the step's first
     RK4 stage (same point), so the whole result of a run comes out of the compiled code and
@@ -36,6 +41,7 @@ from __future__ import annotations
 import hashlib
 import math
 import threading
+import time
 import weakref
 from collections import OrderedDict
 from collections.abc import Callable
@@ -49,11 +55,11 @@ import numpy as np
 
 from dmeda_ctrl.errors import ModelError
 
+from . import chunk_build
 from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
-from .compiled import compile_cached
 from .eso import ESO_STATES
 from .evaluate import point
-from .integrators import rk4_expr, rk4_step
+from .native_chunk import NativeChunk
 
 __all__ = [
     "FixedStepSimulator",
@@ -87,7 +93,7 @@ def _source_digest() -> str:
     """Digest of the code that builds a chunk (this module and the RK4), part of every recipe."""
     here = Path(__file__).resolve().parent
     h = hashlib.sha256()
-    for name in ("fixed_step.py", "integrators.py"):
+    for name in ("fixed_step.py", "chunk_build.py", "integrators.py", "native_chunk.py"):
         try:
             h.update((here / name).read_bytes())
         except OSError:  # pragma: no cover - e.g. a zip import: fall back on the module name
@@ -129,14 +135,17 @@ def loop_digest(loop: ClosedLoop) -> str:
 class FixedStepSimulator:
     """A compiled chunk of fixed RK4 steps of one closed loop.
 
+    The chunk — as the CasADi Function :attr:`chunk`, or the native driver :attr:`native`
+    with the same inputs and outputs — is
+    ``sim_chunk(x0, t[1×M], p, noise[2×M]) -> (x_last, <group>[size×M]..., extremes)``:
+    the integrator state after the chunk, per record group (:attr:`groups`) the values of
+    each step's starting sample (module docstring), and ``extremes[n_record×3]``: the
+    maximum, minimum and sum over the chunk of each recorded state (the divergence
+    monitor's bounds without a pass over the samples in Python; a NaN shows in the sum).
+    :meth:`evaluator` runs whichever is there.
+
     Attributes
     ----------
-    chunk : casadi.Function
-        ``sim_chunk(x0, t[1×M], p, noise[2×M]) -> (x_last, <group>[size×M]..., extremes)``:
-        the integrator state after the chunk, per record group (:attr:`groups`) the values
-        of each step's starting sample (module docstring), and ``extremes[n_record×3]``: the
-        maximum, minimum and sum over the chunk of each recorded state (the divergence
-        monitor's bounds without a pass over the samples in Python; a NaN shows in the sum).
     dt : float
         Step [s].
     steps_per_chunk : int
@@ -147,6 +156,10 @@ class FixedStepSimulator:
         States recorded per sample (the closed loop's states; the core states with a shift register).
     delay_width : int
         Columns of the applied delayed value in the record (0 without a shift register).
+    n_state : int
+        Size of the integrator state (states, plus the shift register).
+    n_parameters : int
+        Size of the parameter vector.
     compiled : bool
         Native code (False: CasADi VM).
     compile_seconds : float
@@ -159,27 +172,70 @@ class FixedStepSimulator:
         Columns of the ESO estimate z2 among the recorded states.
     tau_applied : str
         Record group that holds the applied torque (``"tau_applied"`` when recorded).
+    native : NativeChunk or None
+        The native driver (None: the CasADi chunk runs).
     """
 
-    chunk: ca.Function
     dt: float
     steps_per_chunk: int
     n_shift: int
     n_record: int
     delay_width: int
+    n_state: int
+    n_parameters: int
     compiled: bool
     compile_seconds: float
     key: str
     outputs: tuple[str, ...]
     z2_columns: slice
     tau_applied: str
+    native: NativeChunk | None
+    _make_chunk: Callable[[], ca.Function] = field(repr=False)
     _make_step: Callable[[], ca.Function] = field(repr=False)
     _mapped: dict[tuple[int, int], ca.Function] = field(default_factory=dict, repr=False)
 
-    @property
-    def n_state(self) -> int:
-        """Size of the integrator state (states, plus the shift register)."""
-        return int(self.chunk.numel_in(0))
+    @cached_property
+    def chunk(self) -> ca.Function:
+        """The chunk as a CasADi Function (built, or loaded compiled, on first use when the
+        native driver runs the simulations)."""
+        return self._make_chunk()
+
+    def evaluator(self, runs: int = 1) -> Callable[..., None]:
+        """``run(x0, times, p, noise, x_last, records, extremes)``: *runs* chunks side by side.
+
+        The native driver when there is one (:mod:`.native_chunk`), else the CasADi chunk
+        (:attr:`chunk`, or :meth:`mapped` for several runs) on the same arrays, zero copy.
+
+        Parameters
+        ----------
+        runs : int
+            Runs per call (R): ``x0``/``x_last`` hold ``n_state·R`` numbers, ``p``
+            ``n_parameters·R``, ``noise`` ``2·M·R``, each record group ``width·M·R``,
+            ``extremes`` ``3·n_record·R``; ``times`` (M) is shared.
+
+        Returns
+        -------
+        callable
+        """
+        native = self.native
+        if native is not None:
+
+            def run_native(x0, times, p, noise, x_last, records, extremes) -> None:  # type: ignore[no-untyped-def]
+                native(runs, x0, times, p, noise, x_last, records, extremes)
+
+            return run_native
+        buf, evaluate = (self.chunk if runs == 1 else self.mapped(runs)).buffer()
+
+        def run_casadi(x0, times, p, noise, x_last, records, extremes) -> None:  # type: ignore[no-untyped-def]
+            for i, a in enumerate((x0, times, p, noise)):
+                point(buf.set_arg, i, a)
+            point(buf.set_res, 0, x_last)
+            for i, r in enumerate(records):
+                point(buf.set_res, i + 1, r)
+            point(buf.set_res, len(records) + 1, extremes)
+            evaluate()
+
+        return run_casadi
 
     @property
     def groups(self) -> tuple[tuple[str, int], ...]:
@@ -239,111 +295,6 @@ class FixedStepSimulator:
         return fun
 
 
-def _record_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
-    """``(x, t, p, noise) -> (x_next, y)``: one RK4 step and, stacked in ``y``, the recorded
-    outputs of its starting sample (:func:`_recorded_outputs`, in order).
-
-    The states are not an output of the step: the chunk takes them from the accumulated
-    ``x_next`` of the step before (:func:`_build_chunk`), so every step writes two outputs
-    whatever the number of recorded groups (each output costs copies at every level of the
-    ``mapaccum``)."""
-    t, p, noise = ca.SX.sym("t"), ca.SX.sym("p", loop.p0.size), ca.SX.sym("noise", 2)
-    if n_shift == 0:
-        x = ca.SX.sym("x", loop.n_states)
-        x_next = rk4_expr(lambda xx, tt: loop.f_noisy(xx, tt, p, noise), x, t, dt)
-        groups = dict(zip(CLOSED_LOOP_OUTPUTS.groups, loop.outputs(x, t, p, noise)))
-    else:
-        n, w = loop.n_core, loop.delay_width
-        x = ca.SX.sym("x", n + w * n_shift)
-        xk, buf = x[:n], x[n:]
-        applied = buf[0:w]
-        _, fresh = loop.core(xk, t, p, noise, applied)
-        xk_next = rk4_expr(lambda xx, tt: loop.core(xx, tt, p, noise, applied)[0], xk, t, dt)
-        x_next = ca.vertcat(xk_next, buf[w:], fresh)
-        groups = dict(zip(CLOSED_LOOP_OUTPUTS.groups, loop.core_outputs(xk, t, p, noise, applied)))
-    y = ca.vertcat(*(groups[nm] for nm in _recorded_outputs(loop, n_shift)))
-    return ca.Function(
-        "rk4_record_step",
-        [x, t, p, noise],
-        [x_next, y],
-        ["x", "t", "p", "noise"],
-        ["x_next", "y"],
-        {"cse": True},
-    )
-
-
-def _applied_torque_source(loop: ClosedLoop, n_shift: int) -> str:
-    """Which record holds the applied torque: a copy of the command, the register, or its own."""
-    if loop.options.delay == 0:
-        return "tau"
-    if n_shift:
-        return "applied" if loop.options.delay_signal == "torque" else "tau"
-    return "tau_applied"  # Padé: the delayed torque differs from the command
-
-
-def _recorded_outputs(loop: ClosedLoop, n_shift: int) -> tuple[str, ...]:
-    skip = {"z2", "dvc"} | (
-        {"tau_applied"} if _applied_torque_source(loop, n_shift) != "tau_applied" else set()
-    )
-    return tuple(g for g in CLOSED_LOOP_OUTPUTS.groups if g not in skip)
-
-
-def _build_chunk(loop: ClosedLoop, dt: float, n_shift: int, m: int) -> ca.Function:
-    step = _record_step(loop, dt, n_shift)
-    base = max(2, math.ceil(math.sqrt(m)))
-    acc = step.mapaccum("sim_chunk_acc", m, [0], [0], {"base": base})
-    n_x = step.numel_in(0)
-    xs, ts = ca.MX.sym("x0", n_x), ca.MX.sym("t", 1, m)
-    ps, ns = ca.MX.sym("p", step.sparsity_in(2)), ca.MX.sym("noise", 2, m)
-    x_all, y_all = acc(xs, ts, ca.repmat(ps, 1, m), ns)
-    starts = ca.horzcat(xs, x_all[:, : m - 1])  # the state at the start of each step
-    n_record = loop.n_core if n_shift else loop.n_states
-    rec = starts[:n_record, :]
-    records = [rec] + ([starts[n_record : n_record + loop.delay_width, :]] if n_shift else [])
-    sizes = {g: hi - lo for g, (lo, hi) in CLOSED_LOOP_OUTPUTS.groups.items()}
-    row = 0
-    for name in _recorded_outputs(loop, n_shift):
-        records.append(y_all[row : row + sizes[name], :])
-        row += sizes[name]
-    names = ["states"] + (["applied"] if n_shift else []) + list(_recorded_outputs(loop, n_shift))
-    rows = [rec[i, :] for i in range(rec.size1())]  # extremes and sums for the divergence monitor
-    extremes = ca.horzcat(
-        ca.vertcat(*[ca.mmax(r) for r in rows]), ca.vertcat(*[ca.mmin(r) for r in rows]), ca.sum2(rec)
-    )
-    return ca.Function(
-        "sim_chunk",
-        [xs, ts, ps, ns],
-        [x_all[:, m - 1], *records, extremes],
-        ["x0", "t", "p", "noise"],
-        ["x_last", *names, "extremes"],
-    )
-
-
-def _single_step(loop: ClosedLoop, dt: float, n_shift: int) -> Callable[[], ca.Function]:
-    f_noisy, core = loop.f_noisy, loop.core  # no reference to the loop: the caches stay weak
-    n, w, n_p = loop.n_core, loop.delay_width, loop.p0.size
-
-    def make() -> ca.Function:
-        if n_shift == 0:
-            return rk4_step(f_noisy, dt)
-        xb = ca.SX.sym("x", n + w * n_shift)
-        t, p, noise = ca.SX.sym("t"), ca.SX.sym("p", n_p), ca.SX.sym("noise", 2)
-        xk, buf = xb[:n], xb[n:]
-        applied = buf[0:w]
-        _, fresh = core(xk, t, p, noise, applied)
-        x_next = rk4_expr(lambda xx, tt: core(xx, tt, p, noise, applied)[0], xk, t, dt)
-        return ca.Function(
-            "rk4_shift_step",
-            [xb, t, p, noise],
-            [ca.vertcat(x_next, buf[w:], fresh), ca.vertcat(x_next, applied)],
-            ["x", "t", "p", "noise"],
-            ["x_next", "y"],
-            {"cse": True},
-        )
-
-    return make
-
-
 def fixed_step_simulator(
     loop: ClosedLoop,
     dt: float = 1e-3,
@@ -395,27 +346,26 @@ def fixed_step_simulator(
             _SIMULATORS.move_to_end(key)
             return found
     recipe = f"{_BUILDER}|{digest}|dt={dt!r}|shift={n_shift}|m={m}"
-    if compile:
-        res = compile_cached(
-            "sim_chunk", recipe, lambda: _build_chunk(loop, dt, n_shift, m), directory=folder
-        )
-        chunk, compiled, seconds = res.function, res.compiled, res.seconds
-    else:
-        chunk, compiled, seconds = _build_chunk(loop, dt, n_shift, m), False, 0.0
+    start = time.perf_counter()
+    native, make_chunk, compiled = chunk_build.chunks(loop, dt, n_shift, m, recipe, folder, compile)
+    seconds = time.perf_counter() - start
     sim = FixedStepSimulator(
-        chunk=chunk,
         dt=dt,
         steps_per_chunk=m,
         n_shift=n_shift,
         n_record=loop.n_core if n_shift else loop.n_states,
         delay_width=loop.delay_width if n_shift else 0,
+        n_state=n_x,
+        n_parameters=int(loop.p0.size),
         compiled=compiled,
         compile_seconds=seconds,
+        native=native,
+        _make_chunk=make_chunk,
         key=hashlib.sha256(recipe.encode()).hexdigest()[:16],
-        outputs=_recorded_outputs(loop, n_shift),
+        outputs=chunk_build.recorded_outputs(loop, n_shift),
         z2_columns=_z2_columns(loop),
-        tau_applied=_applied_torque_source(loop, n_shift),
-        _make_step=_single_step(loop, dt, n_shift),
+        tau_applied=chunk_build.applied_torque_source(loop, n_shift),
+        _make_step=chunk_build.single_step(loop, dt, n_shift),
     )
     with _LOCK:
         _SIMULATORS[key] = sim
@@ -467,6 +417,43 @@ def initial_state(loop: ClosedLoop, sim: FixedStepSimulator, x0: np.ndarray, p: 
     return np.concatenate([np.asarray(x0, dtype=float)[: loop.n_core], history])
 
 
+def _bound(
+    sim: FixedStepSimulator,
+    x: np.ndarray,
+    x_next: np.ndarray,
+    times: np.ndarray,
+    p: np.ndarray,
+    nz: np.ndarray,
+    buffers: list[np.ndarray],
+    extremes: np.ndarray,
+) -> Callable[[int, int], None]:
+    """``run(k0, odd)``: the chunk from sample *k0* on these arrays (records and times whole
+    runs, rows from *k0*); the state is read from *x* and written to *x_next*, or the other
+    way round when *odd*.  The native driver gets addresses computed by offsets."""
+    native = sim.native
+    if native is None:
+        run = sim.evaluator()
+        states = (x, x_next)
+
+        def run_casadi(k0: int, odd: int) -> None:
+            m = sim.steps_per_chunk
+            rows = [b[k0 : k0 + m] for b in buffers]
+            run(states[odd], times[k0 : k0 + m], p, nz, states[1 - odd], rows, extremes)
+
+        return run_casadi
+    addresses = (x.ctypes.data, x_next.ctypes.data)
+    t_at, p_at, nz_at, ext_at = times.ctypes.data, p.ctypes.data, nz.ctypes.data, extremes.ctypes.data
+    bases = [(b.ctypes.data, b.strides[0]) for b in buffers]
+    pointers = native.pointers(len(buffers))
+
+    def run_native(k0: int, odd: int) -> None:
+        for i, (base, stride) in enumerate(bases):
+            pointers[i] = base + k0 * stride
+        native.at(1, addresses[odd], t_at + 8 * k0, p_at, nz_at, addresses[1 - odd], pointers, ext_at)
+
+    return run_native
+
+
 def integrate(
     sim: FixedStepSimulator,
     x_start: np.ndarray,
@@ -515,23 +502,14 @@ def integrate(
     p = np.ascontiguousarray(p, dtype=float)
     n_steps = n_samples - 1
     extremes = np.zeros((3, sim.n_record))
-    buf, evaluate = sim.chunk.buffer()  # one buffer, re-pointed per chunk (zero copy)
-    point(buf.set_arg, 2, p)
-    point(buf.set_arg, 3, nz)
+    run = _bound(sim, x, x_next, times, p, nz, buffers, extremes)
     for c in range(n_chunks):
         k0 = c * m
         if noise is not None:
             valid = max(0, min(m, n_steps - k0))
             nz[:valid] = noise[1].uniform(-noise[0], noise[0], size=(valid, 2))
             nz[valid:] = 0.0
-        point(buf.set_arg, 0, x)
-        point(buf.set_arg, 1, times[k0 : k0 + m])
-        point(buf.set_res, 0, x_next)
-        for i, b in enumerate(buffers):
-            point(buf.set_res, i + 1, b[k0 : k0 + m])
-        point(buf.set_res, len(buffers) + 1, extremes)
-        evaluate()
-        x, x_next = x_next, x
+        run(k0, c % 2)
         if on_chunk is not None:
             k1 = min(k0 + m, n_samples)
             on_chunk(

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.errors import LimitError, ModelError
-from dmeda_ctrl.models import fixed_step
+from dmeda_ctrl.models import chunk_build, fixed_step
 from dmeda_ctrl.models.batch import METRIC_NAMES, parameter_matrix, simulate_batch
 from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
 from dmeda_ctrl.models.metrics import tracking_metrics
@@ -195,7 +195,8 @@ def test_simulator_is_cached_by_identity_and_content(monkeypatch):
     def no_rebuild(*args, **kwargs):
         raise AssertionError("the chunk was rebuilt")
 
-    monkeypatch.setattr(fixed_step, "_build_chunk", no_rebuild)
+    monkeypatch.setattr(chunk_build, "build_chunk", no_rebuild)  # the mapaccum chunk
+    monkeypatch.setattr(chunk_build, "record_step", no_rebuild)  # the native driver's step
     first = simulate(a, 2.0, 1e-3)
     again = simulate(b, 2.0, 1e-3)
     np.testing.assert_array_equal(first.states, again.states)

@@ -196,9 +196,22 @@ def _speed_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
 
     integ = data["integration_s"]
     rows = [
-        row(f"integration alone ({T:g} s, bare RK4 states)", integ, T, "reference of the ratios"),
         row(
-            "recording chunk (states + outputs in the compiled graph)",
+            f"integration alone ({T:g} s, bare RK4 states, native loop)"
+            if data.get("integration_native")
+            else f"integration alone ({T:g} s, bare RK4 states, mapaccum: no native loop)",
+            integ,
+            T,
+            "reference of the ratios",
+        ),
+        row(
+            "integration alone as a compiled CasADi mapaccum chunk",
+            data["integration_mapaccum_s"],
+            T,
+            f"{data['integration_mapaccum_cpu_s'] / data['integration_cpu_s']:.2f}x the native loop (CPU)",
+        ),
+        row(
+            "recording chunk (states + every output per step, as simulate runs it)",
             data["recording_chunk_s"],
             T,
             f"outputs {100 * data['outputs_share']:.0f} % of the integration (CPU)",
