@@ -224,6 +224,10 @@ def analyse_observer(
     Returns
     -------
     ObserverAnalysis
+        An order-2 design whose first gain is linear is an :class:`ESOGains`
+        (``design.to_gains()``): it is analysed in closed form as those gains, which
+        ``gains`` holds (and ``design`` the design).  Any other design goes through
+        :func:`~.observer_order.analyse_design` (``gains`` is None).
     """
     if isinstance(gains, ESODesign):
         if gains.order == 2 and gains.alpha[0] == 1.0:

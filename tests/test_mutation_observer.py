@@ -274,3 +274,54 @@ def test_recommendation_over_two_candidates():
         square_wave=SquareWaveSpec(amplitude=2.0, period=4.0, duration=8.0, edge_window=0.5, symmetric=False),
     )
     assert "of the 2 m/s^2 edge" in asym.reasons[0]
+
+
+def test_eso_gains_defaults_are_the_linear_eso():
+    """Without a ``fal`` shape the gains are those of a linear ESO (α = 1, δ = ESOGains' default)."""
+    assert eso_gains(3.0, 5.0) == ESOGains(beta1=3.0, beta2=5.0)
+    assert eso_gains(bandwidth=7.0) == ESOGains.from_bandwidth(7.0)
+    assert eso_gains(3.0, 5.0).is_linear
+    assert observer_sweep([5.0], square_wave=SHORT).analyses[0].gains == ESOGains.from_bandwidth(5.0)
+
+
+def test_forward_euler_radius_exactly_one_with_distinct_poles_is_unstable():
+    """Poles −4 and −2 at T = 0.5: 1 + Tλ = −1 and 0, so |z|max is exactly 1 (every number
+    is a power of two): marginal, not asymptotically stable."""
+    a = analyse_observer(ESOGains(6.0, 8.0), sample_time=0.5, square_wave=SHORT)
+    assert a.discrete_pole_radius == 1.0 and not a.stable and a.stable_continuous
+    assert analyse_observer(ESOGains(6.0, 8.0), sample_time=0.25, square_wave=SHORT).stable  # |z| = 0.5
+
+
+@pytest.mark.parametrize("fal", [None, {"alpha": [1.0, 0.5], "delta": 0.05}])
+def test_an_order2_design_with_a_linear_first_gain_is_analysed_as_its_gains(fal):
+    """Such a design *is* an :class:`ESOGains` (``to_gains``): the analysis carries those gains
+    and equals the analysis of the gains themselves; a higher order is the general analysis."""
+    d = design_eso(2, 1.0, bandwidth=12.0, nonlinear=fal)
+    a = analyse_observer(d, square_wave=SHORT)
+    g = analyse_observer(d.to_gains(), square_wave=SHORT)
+    assert a.gains == d.to_gains() and a.design is d
+    for key in ("beta1", "beta2", "natural_frequency", "damping", "noise_gain_h2", "notes"):
+        assert getattr(a, key) == getattr(g, key), key
+    d3 = design_eso(3, 1.0, bandwidth=12.0)
+    a3 = analyse_observer(d3, square_wave=SHORT)
+    assert a3.gains is None and a3.order == 3
+    assert (
+        a3.disturbance_bandwidth_rad_s
+        == obs.analyse_design(d3, square_wave=SHORT).disturbance_bandwidth_rad_s
+    )
+
+
+def test_sweep_range_messages_name_the_first_problem():
+    """HI = 0 is "not > 0" (not "LO > HI"); two points are LO and HI themselves."""
+    with pytest.raises(AnalysisError, match=r"sweep range '1:0:3': LO and HI must be finite and > 0"):
+        parse_sweep_range("1:0:3")
+    np.testing.assert_array_equal(parse_sweep_range("1:100:2"), [1.0, 100.0])
+
+
+def test_recommendation_states_the_default_rules():
+    """The default thresholds of the design rules (Recommendation): error ≤ 1 % of the edge,
+    ω_o ≥ 5 × the kinematic-loop frequency, ‖K S‖∞ ≤ (1 + 0.05) K_f — as the report shows them."""
+    rec = obs.recommend_bandwidth(candidates=(40.0,), square_wave=SHORT)
+    assert "<= 1% of the 4 m/s^2 edge" in rec.reasons[0]
+    assert ">= 5 x kinematic-loop natural frequency" in rec.reasons[1]
+    assert "<= (1 + 0.05) K_f = 105" in rec.reasons[3]
