@@ -239,8 +239,8 @@ class _Group:
         self.records = list(self.rec.values())
         self.extremes = np.zeros((3 * size, sim.n_record))
 
-    def call(self, times: np.ndarray) -> None:
-        self.run(self.x, times, self.p, self.noise, self.x_next, self.records, self.extremes)
+    def call(self, times: np.ndarray, steps: int) -> None:
+        self.run(self.x, times, self.p, self.noise, self.x_next, self.records, self.extremes, steps)
         self.x, self.x_next = self.x_next, self.x
 
 
@@ -468,8 +468,8 @@ def _run_group(
             if run.rng is not None:
                 group.noise[g * m : g * m + valid] = run.rng.uniform(-level, level, size=(valid, 2))
         times = loop.t0 + sim.dt * np.arange(k0, k0 + m, dtype=float)
-        group.call(times)
         k1 = min(k0 + m, n_samples)
+        group.call(times, k1 - k0)
         for g, run in enumerate(runs):
             _consume(run, g, group, times[: k1 - k0], k0, settings)
     return runs

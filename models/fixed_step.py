@@ -201,7 +201,9 @@ class FixedStepSimulator:
         return self._make_chunk()
 
     def evaluator(self, runs: int = 1) -> Callable[..., None]:
-        """``run(x0, times, p, noise, x_last, records, extremes)``: *runs* chunks side by side.
+        """``run(x0, times, p, noise, x_last, records, extremes, steps=None)``: *runs* chunks
+        side by side (the native driver runs only *steps* ≤ M steps when given; the CasADi
+        chunk always runs M).
 
         The native driver when there is one (:mod:`.native_chunk`), else the CasADi chunk
         (:attr:`chunk`, or :meth:`mapped` for several runs) on the same arrays, zero copy.
@@ -220,13 +222,13 @@ class FixedStepSimulator:
         native = self.native
         if native is not None:
 
-            def run_native(x0, times, p, noise, x_last, records, extremes) -> None:  # type: ignore[no-untyped-def]
-                native(runs, x0, times, p, noise, x_last, records, extremes)
+            def run_native(x0, times, p, noise, x_last, records, extremes, steps=None) -> None:  # type: ignore[no-untyped-def]
+                native(runs, x0, times, p, noise, x_last, records, extremes, steps)
 
             return run_native
         buf, evaluate = (self.chunk if runs == 1 else self.mapped(runs)).buffer()
 
-        def run_casadi(x0, times, p, noise, x_last, records, extremes) -> None:  # type: ignore[no-untyped-def]
+        def run_casadi(x0, times, p, noise, x_last, records, extremes, steps=None) -> None:  # type: ignore[no-untyped-def]
             for i, a in enumerate((x0, times, p, noise)):
                 point(buf.set_arg, i, a)
             point(buf.set_res, 0, x_last)
@@ -426,10 +428,12 @@ def _bound(
     nz: np.ndarray,
     buffers: list[np.ndarray],
     extremes: np.ndarray,
+    n_samples: int,
 ) -> Callable[[int, int], None]:
     """``run(k0, odd)``: the chunk from sample *k0* on these arrays (records and times whole
     runs, rows from *k0*); the state is read from *x* and written to *x_next*, or the other
-    way round when *odd*.  The native driver gets addresses computed by offsets."""
+    way round when *odd*.  The native driver gets addresses computed by offsets, and runs
+    the last chunk only up to sample ``n_samples − 1``."""
     native = sim.native
     if native is None:
         run = sim.evaluator()
@@ -449,7 +453,8 @@ def _bound(
     def run_native(k0: int, odd: int) -> None:
         for i, (base, stride) in enumerate(bases):
             pointers[i] = base + k0 * stride
-        native.at(1, addresses[odd], t_at + 8 * k0, p_at, nz_at, addresses[1 - odd], pointers, ext_at)
+        steps = min(native.steps, n_samples - k0)  # the last chunk stops at the end of the run
+        native.at(1, steps, addresses[odd], t_at + 8 * k0, p_at, nz_at, addresses[1 - odd], pointers, ext_at)
 
     return run_native
 
@@ -502,7 +507,7 @@ def integrate(
     p = np.ascontiguousarray(p, dtype=float)
     n_steps = n_samples - 1
     extremes = np.zeros((3, sim.n_record))
-    run = _bound(sim, x, x_next, times, p, nz, buffers, extremes)
+    run = _bound(sim, x, x_next, times, p, nz, buffers, extremes, n_samples)
     for c in range(n_chunks):
         k0 = c * m
         if noise is not None:

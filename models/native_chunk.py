@@ -11,9 +11,11 @@ Python between steps.  The arithmetic of a step is the generated code, the same 
 The driver has the interface of the ``mapaccum`` chunk mapped over R runs (the runs side
 by side, times shared)::
 
-    dmeda_chunk(R, M, x0[n_x·R], t[M], p[n_p·R], noise[2·M·R],
+    dmeda_chunk(R, K, M, x0[n_x·R], t[K], p[n_p·R], noise[2·M·R],
                 x_last[n_x·R], records[n_groups] -> [width·M·R], extremes[3·n_record·R] or NULL)
 
+It runs K ≤ M steps of each run (the number of steps is a run-time argument, so the last
+chunk of a run stops at its end); M is the stride of the runs in ``noise`` and the records.
 Record group g of sample k of run r is at ``records[g] + (r·M + k)·width_g``: a state
 group is a slice of the sample's state ``x_k`` (the state at the *start* of step k), an
 output group a slice of the step's stacked output ``y``.  ``extremes`` holds per run the
@@ -60,7 +62,7 @@ _DRIVER = r"""
 static const int X_OFF[] = {@X_OFF@}, X_W[] = {@X_W@};
 static const int Y_OFF[] = {@Y_OFF@}, Y_W[] = {@Y_W@};
 
-int dmeda_chunk(int runs, int m, const casadi_real* x0, const casadi_real* t, const casadi_real* p,
+int dmeda_chunk(int runs, int steps, int m, const casadi_real* x0, const casadi_real* t, const casadi_real* p,
                 const casadi_real* noise, casadi_real* x_last, casadi_real** rec, casadi_real* ext) {
   const int n_x = @N_X@, n_p = @N_P@, n_y = @N_Y@, n_rec = @N_REC@, n_xg = @N_XG@, n_yg = @N_YG@;
   const casadi_real* arg[@SZ_ARG@ + 1];
@@ -77,7 +79,7 @@ int dmeda_chunk(int runs, int m, const casadi_real* x0, const casadi_real* t, co
     casadi_real* xn = xa;
     casadi_real* er = ext ? ext + (long)r * 3 * n_rec : 0;
     if (er) for (i = 0; i < n_rec; ++i) { er[i] = -INFINITY; er[n_rec + i] = INFINITY; er[2 * n_rec + i] = 0; }
-    for (k = 0; k < m; ++k) {
+    for (k = 0; k < steps; ++k) {
       long at = (long)r * m + k;
       for (g = 0; g < n_xg; ++g) memcpy(rec[g] + at * X_W[g], xk + X_OFF[g], sizeof(casadi_real) * X_W[g]);
       if (er) for (i = 0; i < n_rec; ++i) {
@@ -186,6 +188,7 @@ class NativeChunk:
         x_last: np.ndarray,
         records: Sequence[np.ndarray],
         extremes: np.ndarray | None,
+        steps: int | None = None,
     ) -> None:
         """Run *runs* chunks side by side; every array is contiguous float64 (not checked:
         the simulator allocates them).
@@ -202,6 +205,8 @@ class NativeChunk:
             One per group, ``width·M·R`` numbers each, written.
         extremes : ndarray or None
             ``3·n_record·R`` numbers, written (None: not computed).
+        steps : int, optional
+            Steps to run, at most M (default M); the arrays keep the stride M.
 
         Returns
         -------
@@ -212,6 +217,7 @@ class NativeChunk:
             pointers[i] = r.ctypes.data
         self.at(
             runs,
+            self.steps if steps is None else steps,
             x0.ctypes.data,
             times.ctypes.data,
             p.ctypes.data,
@@ -239,6 +245,7 @@ class NativeChunk:
     def at(
         self,
         runs: int,
+        steps: int,
         x0: int,
         times: int,
         p: int,
@@ -253,6 +260,8 @@ class NativeChunk:
         ----------
         runs : int
             R.
+        steps : int
+            Steps to run (at most M; not checked).
         x0, times, p, noise, x_last : int
             Addresses of the arrays of :meth:`__call__`.
         records : ctypes array
@@ -269,7 +278,7 @@ class NativeChunk:
         ModelError
             The step failed (its generated code returned an error).
         """
-        flag = self._function(runs, self.steps, x0, times, p, noise, x_last, records, extremes)
+        flag = self._function(runs, steps, self.steps, x0, times, p, noise, x_last, records, extremes)
         if flag:
             raise ModelError(f"native chunk {self.path.name} failed (code {flag})")
 
@@ -303,7 +312,7 @@ def load_chunk(
     """
     fun = ctypes.CDLL(str(path)).dmeda_chunk
     fun.restype = ctypes.c_int
-    fun.argtypes = [ctypes.c_int, ctypes.c_int, *([_POINTER] * 5), ctypes.POINTER(_POINTER), _POINTER]
+    fun.argtypes = [ctypes.c_int] * 3 + [_POINTER] * 5 + [ctypes.POINTER(_POINTER), _POINTER]
     return NativeChunk(
         path=path,
         n_state=int(n_state),
