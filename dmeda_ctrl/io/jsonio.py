@@ -7,7 +7,6 @@ undefined one), NaN (undefined, not computed) becomes ``null``.
 
 from __future__ import annotations
 
-import importlib.metadata
 import json
 import math
 import os
@@ -32,6 +31,7 @@ def versions() -> dict[str, str | None]:
         ``{"dmeda_ctrl", "casadi", "control", "fmpy", "numpy", "scipy", "python"}`` to version
         strings (``None`` for a package that is not installed).
     """
+    import importlib.metadata  # not at import time: it costs a noticeable part of start-up
     import platform
 
     out: dict[str, str | None] = {"dmeda_ctrl": __version__}
