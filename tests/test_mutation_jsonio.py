@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl import __version__
-from dmeda_ctrl.io import jsonio
 from dmeda_ctrl.io.jsonio import JSON_SCHEMA, dumps_json, to_jsonable, versions
 
 
@@ -36,7 +35,7 @@ def test_versions_name_each_package_or_none(monkeypatch):
             raise importlib.metadata.PackageNotFoundError(name)
         return "9.9"
 
-    monkeypatch.setattr(jsonio.importlib.metadata, "version", missing)
+    monkeypatch.setattr(importlib.metadata, "version", missing)  # the module jsonio imports on call
     v = versions()
     assert v["fmpy"] is None and v["casadi"] == "9.9" and v["scipy"] == "9.9"
 
