@@ -19,6 +19,7 @@ from dmeda_ctrl.models import chunk_build, fixed_step
 from dmeda_ctrl.models import native_chunk as nc
 from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
 from dmeda_ctrl.models.fixed_step import fixed_step_simulator, initial_state
+from dmeda_ctrl.models.reference import circle_reference, reference_from_table
 from dmeda_ctrl.models.simulate import simulate
 
 
@@ -30,6 +31,9 @@ LOOPS = {
     "plain": lambda: closed_loop(Config(), "line", "constant"),
     "torque-delay": lambda: closed_loop(
         _delay_config(), "line", "constant", options=ClosedLoopOptions(delay=0.01, eso_input="applied")
+    ),
+    "table": lambda: closed_loop(  # the reference is a CasADi interpolant called from SX
+        Config(), reference_from_table(circle_reference().to_table(np.linspace(0.0, 20.0, 401))), "constant"
     ),
     "command-delay": lambda: closed_loop(
         _delay_config(), "line", "constant", options=ClosedLoopOptions(delay=0.01, delay_signal="command")
