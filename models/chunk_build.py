@@ -33,10 +33,16 @@ __all__ = [
 
 
 def chunks(
-    loop: ClosedLoop, dt: float, n_shift: int, m: int, recipe: str, folder: str | None, compile: bool
-) -> tuple[NativeChunk | None, Callable[[], ca.Function], bool]:
-    """The native driver (or None), the maker of the ``mapaccum`` chunk, and whether native
-    code runs.
+    loop: ClosedLoop,
+    dt: float,
+    n_shift: int,
+    steps: tuple[int, int],
+    recipe: str,
+    folder: str | None,
+    compile: bool,
+) -> tuple[NativeChunk | None, Callable[[], ca.Function], bool, int, str]:
+    """The chunk a simulator runs: the native driver when it can be compiled and loaded,
+    else the ``mapaccum`` chunk.
 
     Parameters
     ----------
@@ -46,10 +52,11 @@ def chunks(
         Step [s].
     n_shift : int
         Shift-register length in steps (0: none).
-    m : int
-        Steps per chunk.
+    steps : (int, int)
+        Steps per chunk of the native driver and of the ``mapaccum`` chunk.
     recipe : str
-        The simulator's recipe (cache key of the compiled libraries).
+        What the simulator is made from (the cache key of the compiled libraries, without
+        the chunk length: the driver takes it at run time).
     folder : str or None
         Cache folder (None: the default).
     compile : bool
@@ -57,15 +64,19 @@ def chunks(
 
     Returns
     -------
-    (NativeChunk or None, callable, bool)
+    (NativeChunk or None, callable, bool, int, str)
+        The driver (None: the ``mapaccum`` chunk runs), the maker of the ``mapaccum`` chunk,
+        whether native code runs, the steps per chunk, and the full recipe.
     """
-    native = _native_chunk(loop, dt, n_shift, m, recipe, folder) if compile else None
+    native = _native_chunk(loop, dt, n_shift, steps[0], recipe, folder) if compile else None
+    m = steps[0] if native is not None else steps[1]
+    full = f"{recipe}|m={m}"
     if native is not None:
-        return native, _chunk_maker(loop, dt, n_shift, m, recipe, folder), True
+        return native, _chunk_maker(loop, dt, n_shift, m, full, folder), True, m, full
     if compile:
-        res = compile_cached("sim_chunk", recipe, lambda: build_chunk(loop, dt, n_shift, m), directory=folder)
-        return None, _constant(res.function), res.compiled
-    return None, _constant(build_chunk(loop, dt, n_shift, m)), False
+        res = compile_cached("sim_chunk", full, lambda: build_chunk(loop, dt, n_shift, m), directory=folder)
+        return None, _constant(res.function), res.compiled, m, full
+    return None, _constant(build_chunk(loop, dt, n_shift, m)), False, m, full
 
 
 def record_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:

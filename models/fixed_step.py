@@ -71,14 +71,19 @@ __all__ = [
     "point",
     "DELAY_METHODS",
     "DEFAULT_STEPS_PER_CHUNK",
+    "NATIVE_STEPS_PER_CHUNK",
 ]
 
 #: How an actuation delay is represented on the fixed-step path.
 DELAY_METHODS = ("shift", "pade")
-#: Steps per compiled chunk (fewer when the integrator state is large, see _CHUNK_DOUBLES);
-#: 45² so that the ``mapaccum`` nests only two levels deep (base 45), which keeps the copies
-#: of the recorded outputs between levels few.
+#: Steps per ``mapaccum`` chunk (fewer when the integrator state is large, see
+#: _CHUNK_DOUBLES); 45² so that the ``mapaccum`` nests only two levels deep (base 45), which
+#: keeps the copies of the recorded outputs between levels few.
 DEFAULT_STEPS_PER_CHUNK = 2025
+#: Steps per chunk of the native driver: it has no per-level copies, so the chunks are longer
+#: and a run pays the per-chunk Python (monitor, a batch run's metrics) 4 times less often;
+#: a batch keeps about 8100 × 40 doubles (2.6 MB) per run in flight.
+NATIVE_STEPS_PER_CHUNK = 8100
 #: Doubles of integrator state per chunk (bounds the chunk's work memory with long delays).
 _CHUNK_DOUBLES = 2_000_000
 #: Simulators kept in memory (least recently used beyond are dropped).
@@ -318,8 +323,8 @@ def fixed_step_simulator(
     compile : bool
         Compile to native code (default) or run in the CasADi VM.
     steps_per_chunk : int, optional
-        Steps per compiled chunk (default :data:`DEFAULT_STEPS_PER_CHUNK`, fewer when the
-        shift register is long).
+        Steps per chunk (default :data:`NATIVE_STEPS_PER_CHUNK` for the native driver, else
+        :data:`DEFAULT_STEPS_PER_CHUNK`, fewer when the shift register is long).
     cache_directory : path-like, optional
         Folder of the compiled libraries (default :func:`~.compiled.cache_dir`).
 
@@ -336,20 +341,25 @@ def fixed_step_simulator(
     if loop.options.delay > 0 and delay_method == "shift":
         n_shift = max(1, int(round(loop.options.delay / dt)))
     n_x = loop.n_core + loop.delay_width * n_shift if n_shift else loop.n_states
-    m = int(steps_per_chunk or min(DEFAULT_STEPS_PER_CHUNK, max(100, _CHUNK_DOUBLES // n_x)))
-    if m < 1:
+    if steps_per_chunk is not None and int(steps_per_chunk) < 1:
         raise ModelError(f"steps_per_chunk must be >= 1, got {steps_per_chunk!r}")
     digest = loop_digest(loop)
     folder = None if cache_directory is None else str(Path(cache_directory).resolve())
-    key = (digest, repr(dt), delay_method, n_shift, m, bool(compile), folder)
+    key = (digest, repr(dt), delay_method, n_shift, steps_per_chunk, bool(compile), folder)
     with _LOCK:
         found = _SIMULATORS.get(key)
         if found is not None:
             _SIMULATORS.move_to_end(key)
             return found
-    recipe = f"{_BUILDER}|{digest}|dt={dt!r}|shift={n_shift}|m={m}"
+    recipe = f"{_BUILDER}|{digest}|dt={dt!r}|shift={n_shift}"
+    steps = (
+        int(steps_per_chunk or NATIVE_STEPS_PER_CHUNK),
+        int(steps_per_chunk or min(DEFAULT_STEPS_PER_CHUNK, max(100, _CHUNK_DOUBLES // n_x))),
+    )
     start = time.perf_counter()
-    native, make_chunk, compiled = chunk_build.chunks(loop, dt, n_shift, m, recipe, folder, compile)
+    native, make_chunk, compiled, m, recipe = chunk_build.chunks(
+        loop, dt, n_shift, steps, recipe, folder, compile
+    )
     seconds = time.perf_counter() - start
     sim = FixedStepSimulator(
         dt=dt,
