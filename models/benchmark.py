@@ -47,7 +47,7 @@ from .batch import simulate_batch
 from .closed_loop import closed_loop
 from .compiled import compile_function, compile_source
 from .evaluate import call_into
-from .fixed_step import clear_cache, fixed_step_simulator, initial_state, integrate
+from .fixed_step import DEFAULT_STEPS_PER_CHUNK, clear_cache, fixed_step_simulator, initial_state, integrate
 from .integrators import rk4_step
 from .native_chunk import NATIVE_FLAGS, ChunkGroup, NativeChunk, chunk_source, load_chunk
 from .reference import circle_reference
@@ -225,7 +225,7 @@ def _simulation_times(loop: Any, duration: float, dt: float, repeats: int) -> di
     sim = fixed_step_simulator(loop, dt)
     x0, p = loop.x0(), loop.p0
     n_steps = int(round(duration / dt))
-    plain = _plain_chunk(loop, dt, sim.steps_per_chunk)
+    plain = _plain_chunk(loop, dt, DEFAULT_STEPS_PER_CHUNK)  # the mapaccum's own chunk length
     native = _plain_native(loop, dt, sim.steps_per_chunk)
     start = initial_state(loop, sim, x0, p)
     fns: dict[str, Callable[[], Any]] = {
