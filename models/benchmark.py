@@ -49,7 +49,7 @@ from .compiled import compile_function, compile_source
 from .evaluate import call_into
 from .fixed_step import DEFAULT_STEPS_PER_CHUNK, clear_cache, fixed_step_simulator, initial_state, integrate
 from .integrators import rk4_step
-from .native_chunk import NATIVE_FLAGS, ChunkGroup, NativeChunk, chunk_source, load_chunk
+from .native_chunk import DRIVER_DIGEST, NATIVE_FLAGS, ChunkGroup, NativeChunk, chunk_source, load_chunk
 from .reference import circle_reference
 from .simulate import simulate
 
@@ -169,7 +169,10 @@ def _plain_native(loop: Any, dt: float, m: int) -> NativeChunk | None:
     n = loop.n_states
     groups = [ChunkGroup("states", "x", 0, n)]
     found = compile_source(
-        "plain_native", f"plain|{step.serialize()}", lambda: chunk_source(step, groups, n), NATIVE_FLAGS
+        "plain_native",
+        f"plain|{DRIVER_DIGEST}|{step.serialize()}",
+        lambda: chunk_source(step, groups, n),
+        NATIVE_FLAGS,
     )
     if isinstance(found, str):
         return None

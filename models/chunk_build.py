@@ -20,7 +20,7 @@ import casadi as ca
 from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
 from .compiled import compile_cached, compile_source
 from .integrators import rk4_expr, rk4_step
-from .native_chunk import NATIVE_FLAGS, ChunkGroup, NativeChunk, chunk_source, load_chunk
+from .native_chunk import DRIVER_DIGEST, NATIVE_FLAGS, ChunkGroup, NativeChunk, chunk_source, load_chunk
 
 __all__ = [
     "chunks",
@@ -241,7 +241,7 @@ def _native_chunk(
     def code() -> str:
         return chunk_source(record_step(loop, dt, n_shift), groups, n_record)
 
-    found = compile_source("sim_native", "native|" + recipe, code, NATIVE_FLAGS, folder)
+    found = compile_source("sim_native", f"native|{DRIVER_DIGEST}|{recipe}", code, NATIVE_FLAGS, folder)
     if isinstance(found, str):
         if found != "no C compiler found":  # the CasADi chunk's fallback warns about that one
             warnings.warn(f"native chunk: {found}; using the CasADi chunk", RuntimeWarning, stacklevel=4)

@@ -27,6 +27,7 @@ maximum, minimum and sum over the chunk of each of the first ``n_record`` states
 from __future__ import annotations
 
 import ctypes
+import hashlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,7 +37,7 @@ import numpy as np
 
 from dmeda_ctrl.errors import ModelError
 
-__all__ = ["NativeChunk", "ChunkGroup", "chunk_source", "load_chunk", "NATIVE_FLAGS"]
+__all__ = ["NativeChunk", "ChunkGroup", "chunk_source", "load_chunk", "NATIVE_FLAGS", "DRIVER_DIGEST"]
 
 #: Compiler flags of the driver: internal calls bind to the library's own step, whatever
 #: other libraries of the process export under the same name.
@@ -100,6 +101,11 @@ int dmeda_chunk(int runs, int steps, int m, const casadi_real* x0, const casadi_
   return flag;
 }
 """
+
+
+#: Digest of the driver's C text (its calling convention included) and flags: part of every
+#: recipe of a driver library, so a library built by another version is never loaded.
+DRIVER_DIGEST = hashlib.sha256((_DRIVER + repr(NATIVE_FLAGS)).encode()).hexdigest()[:16]
 
 
 def _ints(values: Sequence[int]) -> str:

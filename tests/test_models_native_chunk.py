@@ -191,3 +191,25 @@ def test_the_casadi_chunk_of_a_native_simulator_is_built_on_demand():
         chunk = sim.chunk
     assert chunk.numel_in(0) == sim.n_state and chunk.size2_in(1) == 150
     assert sim.chunk is chunk
+
+
+def test_every_driver_recipe_names_the_driver_version(monkeypatch, tmp_path):
+    """A library built from another version of the driver (another calling convention) must
+    never be loaded under the same key: the driver digest is part of each recipe."""
+    import hashlib
+
+    from dmeda_ctrl.models import benchmark
+
+    seen = []
+
+    def capture(name, recipe, make_code, flags=(), directory=None):
+        seen.append(recipe)
+        return "no C compiler found"
+
+    assert hashlib.sha256((nc._DRIVER + repr(nc.NATIVE_FLAGS)).encode()).hexdigest()[:16] == nc.DRIVER_DIGEST
+    monkeypatch.setattr(chunk_build, "compile_source", capture)
+    monkeypatch.setattr(benchmark, "compile_source", capture)
+    loop = LOOPS["plain"]()
+    assert chunk_build._native_chunk(loop, 2e-3, 0, 150, "recipe", str(tmp_path)) is None
+    assert benchmark._plain_native(loop, 2e-3, 150) is None
+    assert len(seen) == 2 and all(nc.DRIVER_DIGEST in r for r in seen)
