@@ -1,0 +1,189 @@
+"""Ant walks (``planners/antwalk.py``): exact values on tiny grids, found by mutation testing.
+
+The heuristic tables are recomputed here from the cell coordinates (geometric modes) and
+from an independent Dijkstra (the oracle), cell by cell and direction by direction.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from dmeda_ctrl.planners.antwalk import heuristic_log_eta
+from dmeda_ctrl.planners.grid import grid_map, octile_distance
+
+
+def _cells(shape):
+    """(linear index, cell in (x, y[, z]) order) for a blocked array of *shape* ((H, W) or (D, H, W))."""
+    ranges = [range(n) for n in shape[::-1]]  # x fastest
+    for i, rev in enumerate(itertools.product(*ranges[::-1])):
+        yield i, tuple(rev[::-1])
+
+
+def _geometric(shape, goal_cell, mode, eps):
+    dims = shape[::-1]  # (W, H[, D])
+    dirs = list(itertools.product((-1, 0, 1), repeat=len(dims)))
+    dirs = [d[::-1] for d in dirs if any(d)]
+    out = np.empty((math.prod(shape), len(dirs)))
+    for i, c in _cells(shape):
+        hi = octile_distance(c, goal_cell)
+        for k, d in enumerate(dirs):
+            j = tuple(a + b for a, b in zip(c, d))
+            if any(not 0 <= a < n for a, n in zip(j, dims)):
+                out[i, k] = -np.inf
+                continue
+            step, hj = math.sqrt(sum(a * a for a in d)), octile_distance(j, goal_cell)
+            out[i, k] = -math.log(
+                {"local": step, "goal": step + hj, "detour": max(step + hj - hi, 0.0) + eps}[mode]
+            )
+    return out
+
+
+@pytest.mark.parametrize("shape", [(3, 4), (2, 3, 4)])
+@pytest.mark.parametrize("mode", ["local", "goal", "detour"])
+def test_geometric_heuristics_by_hand(shape, mode):
+    """Every entry of the geometric tables on a W != H (!= D) grid, obstacles ignored (1e-12)."""
+    blocked = np.zeros(shape, dtype=bool)
+    blocked.flat[5] = True  # not read by the geometric heuristics
+    grid = grid_map(blocked)
+    goal_cell = (1, 2) if len(shape) == 2 else (1, 2, 1)
+    goal = grid.index(goal_cell)
+    assert np.array_equal(np.asarray(grid.dirs), np.array(list(_dirs(len(shape)))))
+    log_eta, field, reads = heuristic_log_eta(grid, goal, mode, epsilon=0.25)
+    want = _geometric(shape, goal_cell, mode, 0.25)
+    assert field is None and reads.shape == (grid.n_cells,) and not reads.any()
+    assert np.array_equal(np.isinf(log_eta), np.isinf(want))
+    finite = np.isfinite(want)
+    np.testing.assert_allclose(log_eta[finite], want[finite], rtol=0, atol=1e-12)
+
+
+def _dirs(ndim):
+    for d in itertools.product((-1, 0, 1), repeat=ndim):
+        if any(d):
+            yield d[::-1]
+
+
+def _dijkstra(grid, goal):
+    """Independent cost-to-go: Dijkstra over the neighbour table (moves are symmetric)."""
+    dist = np.full(grid.n_cells, np.inf)
+    dist[goal] = 0.0
+    todo = [(0.0, goal)]
+    while todo:
+        d, i = heapq.heappop(todo)
+        if d > dist[i]:
+            continue
+        for k, j in enumerate(grid.neighbours[i]):
+            if j >= 0 and d + grid.step_cost[k] < dist[j]:
+                dist[j] = d + grid.step_cost[k]
+                heapq.heappush(todo, (dist[j], int(j)))
+    return dist
+
+
+@pytest.mark.parametrize("shape", [(4, 5), (2, 3, 4)])
+def test_oracle_detour_heuristic_by_hand(shape):
+    """cost-to-go oracle: log 1/(max(d + h_j - h_i, 0) + eps) with h from Dijkstra; -inf on
+    blocked moves and on cells that cannot reach the goal; reads = the reachable cells."""
+    blocked = np.zeros(shape, dtype=bool)
+    if len(shape) == 2:
+        blocked[1, :] = True
+        blocked[1, 3] = False  # a gap: detours around the wall
+        blocked[2, 0:2] = True  # walls off the corner cell (x=0, y=3)
+        blocked[3, 1] = True
+        goal = grid_map(blocked).index((4, 0))
+    else:
+        blocked[:, 1, 0:3] = True  # a wall with a gap at x = 3
+        goal = grid_map(blocked).index((0, 0, 1))
+    grid = grid_map(blocked)
+    log_eta, field, reads = heuristic_log_eta(grid, goal, "field", epsilon=0.3)
+    h = _dijkstra(grid, goal)
+    np.testing.assert_allclose(field, h, rtol=0, atol=1e-12)
+    assert np.array_equal(reads, np.isfinite(h))
+    if len(shape) == 2:
+        assert np.isinf(h[grid.index((0, 3))]) and np.isfinite(h).sum() < grid.n_cells - 1
+    want = np.full(grid.neighbours.shape, -np.inf)
+    for i, k in np.ndindex(*want.shape):
+        j = grid.neighbours[i, k]
+        if j >= 0 and np.isfinite(h[i]) and np.isfinite(h[j]):
+            want[i, k] = -math.log(max(grid.step_cost[k] + h[j] - h[i], 0.0) + 0.3)
+    assert np.array_equal(np.isinf(log_eta), np.isinf(want))
+    finite = np.isfinite(want)
+    np.testing.assert_allclose(log_eta[finite], want[finite], rtol=0, atol=1e-12)
+    assert (log_eta[finite] <= -math.log(0.3) + 1e-12).all()
+    assert np.isclose(log_eta[finite].max(), -math.log(0.3))  # steps that lose no ground
+
+
+# ------------------------------------------------------------------ walks (Colony.walk / walk_ants)
+def _slot(grid, vector):
+    return int(np.flatnonzero((np.asarray(grid.dirs) == vector).all(axis=1))[0])
+
+
+def _two_routes(tau_a, tau_b, eta_a, eta_b):
+    """3 x 3 open grid, start (0, 1), goal (2, 1); log η leaves two routes: A = east, east
+    (length 2), B = north-east, south-east (length 2√2); the choice is made at the start."""
+    from dmeda_ctrl.planners.antwalk import Colony
+
+    grid = grid_map(np.zeros((3, 3), dtype=bool))
+    s, mid, top, g = (grid.index(c) for c in ((0, 1), (1, 1), (1, 0), (2, 1)))
+    colony = Colony(grid, s, g, "local", 0.1, 4000, 1.0)
+    east, ne, se = _slot(grid, (1, 0)), _slot(grid, (1, -1)), _slot(grid, (1, 1))
+    colony.log_eta[:] = -np.inf
+    colony.log_eta[s, east], colony.log_eta[s, ne] = math.log(eta_a), math.log(eta_b)
+    colony.log_eta[mid, east] = colony.log_eta[top, se] = 0.0
+    colony.tau[s, east], colony.tau[s, ne] = tau_a, tau_b
+    return colony, (s, mid, g), (s, top, g)
+
+
+@pytest.mark.parametrize("q0", [0.0, 0.6])
+def test_transition_rule_frequencies(q0):
+    """P(A) = q0·[A is the arg-max] + (1 − q0)·w_A/(w_A + w_B), w = τ^α η^β (4000 ants, 4.5 σ)."""
+    alpha, beta = 1.5, 2.0
+    colony, route_a, route_b = _two_routes(2.0, 1.0, 0.5, 1.0)
+    w_a, w_b = 2.0**alpha * 0.5**beta, 1.0
+    p_a = (1 - q0) * w_a / (w_a + w_b)  # B has the larger weight: the arg-max is B
+    best = colony.walk(4000, alpha, beta, q0, np.random.default_rng(7))
+    lens, lengths = colony.lens[:4000], colony.lengths[:4000]
+    assert (lens == 3).all()
+    took_a = np.isclose(lengths, 2.0)
+    assert (took_a | np.isclose(lengths, 2 * math.sqrt(2))).all()
+    assert abs(took_a.mean() - p_a) < 4.5 * math.sqrt(p_a * (1 - p_a) / 4000)
+    assert lengths[best] == 2.0 and colony.best_length == 2.0 and colony.walks == 4000
+    assert colony.best_path.tolist() == list(route_a)
+    assert np.array_equal(colony.paths[~took_a, :3], np.tile(route_b, ((~took_a).sum(), 1)))
+
+
+def test_greedy_walk_backtracks_out_of_a_dead_end():
+    """q0 = 1 (arg-max) on a 1 x 5 corridor with the pheromone pointing west, away from the
+    goal: the ant runs into the dead end x = 0, steps back to the start and walks east."""
+    from dmeda_ctrl.planners.antwalk import Colony
+
+    grid = grid_map(np.zeros((1, 5), dtype=bool))
+    colony = Colony(grid, 2, 4, "local", 0.1, 3, 1.0)
+    colony.tau[:, _slot(grid, (-1, 0))] = 5.0
+    assert colony.best_or_empty().size == 0
+    best = colony.walk(3, 1.0, 1.0, 1.0, np.random.default_rng(0))
+    assert best == 0 and colony.stamp == 3
+    for a in range(3):
+        path, dirs, length = colony.ant(a)
+        assert path.tolist() == [2, 3, 4] and length == 2.0
+        assert dirs[:2].tolist() == [_slot(grid, (1, 0))] * 2
+    assert colony.read_cells()["walk"].tolist() == [True, True, True, True, False]
+    colony.record()
+    assert colony.trace == [(3, 2.0)]
+
+
+def test_walks_to_an_unreachable_goal_fail_and_search_the_whole_component():
+    from dmeda_ctrl.planners.antwalk import Colony
+
+    blocked = np.zeros((3, 5), dtype=bool)
+    blocked[:, 3] = True  # the goal column x = 4 is cut off
+    grid = grid_map(blocked)
+    colony = Colony(grid, grid.index((0, 1)), grid.index((4, 1)), "goal", 0.1, 5, 1.0)
+    assert colony.walk(5, 1.0, 2.0, 0.0, np.random.default_rng(1)) == -1
+    assert (colony.lens[:5] == 0).all() and np.isinf(colony.lengths[:5]).all()
+    assert colony.best_or_empty().size == 0 and colony.walks == 5 and colony.stamp == 5
+    reached = colony.read_cells()["walk"].reshape(3, 5)
+    assert reached[:, :3].all() and not reached[:, 3:].any()
