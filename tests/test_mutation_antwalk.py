@@ -187,3 +187,23 @@ def test_walks_to_an_unreachable_goal_fail_and_search_the_whole_component():
     assert colony.best_or_empty().size == 0 and colony.walks == 5 and colony.stamp == 5
     reached = colony.read_cells()["walk"].reshape(3, 5)
     assert reached[:, :3].all() and not reached[:, 3:].any()
+
+
+def test_deposit_many_by_hand():
+    """Ant System: τ ← (1−ρ)τ, + amounts[a] on each edge of every successful ant (lens > 0),
+    floor at tau_floor — every entry of a 4 x 3 table by hand (exact up to 1e-15)."""
+    from dmeda_ctrl.planners.antwalk import deposit_many
+
+    tau = np.array([[1.0, 0.5, 0.02], [2.0, 1.0, 1.0], [0.04, 1.0, 3.0], [1.0, 1.0, 1.0]])
+    paths = np.array([[0, 1, 2, 0], [2, 3, 0, 0], [1, 0, 0, 0]], dtype=np.int32)
+    dirs = np.array([[1, 2, 0, 0], [0, 0, 0, 0], [1, 0, 0, 0]], dtype=np.int8)
+    lens = np.array([3, 2, 0], dtype=np.int64)  # ant 2 failed: no deposit
+    amounts = np.array([0.5, 0.25, 9.0])
+    want = tau * 0.8
+    want[0, 1] += 0.5
+    want[1, 2] += 0.5
+    want[2, 0] += 0.25
+    want = np.maximum(want, 0.05)
+    deposit_many(tau, 0.2, paths, dirs, lens, amounts, 0.05)
+    np.testing.assert_allclose(tau, want, rtol=0, atol=1e-15)
+    assert tau[0, 2] == 0.05 and tau[2, 0] == pytest.approx(0.04 * 0.8 + 0.25, abs=1e-15)

@@ -250,6 +250,9 @@ def test_validation_problems_raise_and_leave_nothing(tmp_path, monkeypatch):
     monkeypatch.setattr(build, "validate_file", lambda path: ["first problem", "second", "third"])
     with pytest.raises(FMUError, match=r"fails validation: first problem \(\+2 more\)$"):
         export_spec(_spec(), tmp_path / "a.fmu")
+    monkeypatch.setattr(build, "validate_file", lambda path: ["first problem", "second"])
+    with pytest.raises(FMUError, match=r"fails validation: first problem \(\+1 more\)$"):
+        export_spec(_spec(), tmp_path / "a.fmu")
     monkeypatch.setattr(build, "validate_file", lambda path: ["only problem"])
     with pytest.raises(FMUError, match=r"fails validation: only problem$"):
         export_spec(_spec(), tmp_path / "a.fmu")
@@ -260,3 +263,32 @@ def test_validation_problems_raise_and_leave_nothing(tmp_path, monkeypatch):
     with zipfile.ZipFile(ok.path) as zf:
         names = set(zf.namelist())
     assert "sources/fmi2.c" in names and "sources/buildDescription.xml" not in names
+
+
+def test_the_binary_exports_the_fmi_api_only(cs3, tmp_path):
+    """-fvisibility=hidden and no CasADi export macro: the generated model functions stay
+    private to the binary (two FMUs with one identifier can be loaded side by side)."""
+    import ctypes
+
+    name = f"binaries/{platform_folder(3)}/osc{fmpy.sharedLibraryExtension}"
+    with zipfile.ZipFile(cs3.path) as zf:
+        lib = Path(zf.extract(name, tmp_path))
+    dll = ctypes.CDLL(str(lib))
+    assert hasattr(dll, "fmi3GetVersion") and hasattr(dll, "fmi3DoStep")
+    for private in ("osc_dmeda_eval", "osc_dmeda_step", "osc_dmeda_fwd"):
+        assert not hasattr(dll, private), private
+
+
+def test_model_functions_report_a_function_that_fails_with_sx_and_mx():
+    """A function neither SX nor MX symbols can be passed to raises CasADi's error (not swallowed)."""
+    spec = _spec()
+    t, x, u = ca.MX.sym("t"), ca.MX.sym("x", 2), ca.MX.sym("u", 2)
+    p4 = ca.MX.sym("p", 2, 2)  # 4 parameters as a 2 x 2 matrix: a 4 x 1 vector cannot be passed
+    params = (*spec.parameters, FMUVariable("k2", 1.0), FMUVariable("c2", 1.0))
+    bad = ModelSpec(
+        identifier="osc", description="", states=spec.states, inputs=spec.inputs,
+        parameters=params, outputs=spec.outputs,
+        function=ca.Function("f", [t, x, u, p4], [x, ca.vertcat(p4[0, 0], p4[1, 1])]),
+    )  # fmt: skip
+    with pytest.raises(RuntimeError, match="Function::call for 'f'"):
+        model_functions(bad)

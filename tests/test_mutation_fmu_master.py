@@ -44,6 +44,47 @@ def test_x0_and_p_sizes_are_checked_before_the_fmu_is_opened(tmp_path):
         cosimulate(missing, loop, duration=0.1, x0=np.zeros(loop.n_states + 1))
     with pytest.raises(ModelError, match="x0 needs"):
         cosimulate(missing, loop, duration=0.1, p=np.r_[loop.p0, 1.0])
+    with pytest.raises(FMUInputError, match=r"step \(0.5 s\) must not exceed the duration \(0.1 s\)"):
+        cosimulate(missing, loop, duration=0.1, step=0.5)
+    with pytest.raises(FMUInputError, match="coupling must be one of"):
+        cosimulate(missing, loop, duration=0.1, coupling="euler")
+    from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
+
+    delayed = closed_loop(reference="line", options=ClosedLoopOptions(delay=0.05))
+    with pytest.raises(ModelError, match="does not model actuation delay"):
+        cosimulate(missing, delayed, duration=0.1)
+
+
+def test_the_plant_fmu_is_closed_after_the_run():
+    """No extraction folder of the plant FMU is left behind (without waiting for the GC)."""
+    import gc
+    import os
+    import tempfile
+    from pathlib import Path
+
+    from dmeda_ctrl.fmu.reader import TEMP_PREFIX
+
+    def folders():
+        return set(Path(tempfile.gettempdir()).glob(f"{TEMP_PREFIX}{os.getpid()}_*"))
+
+    loop = cache.closed_loop("line")
+    before = folders()
+    gc.disable()
+    try:
+        res = cosimulate(cache.plant_fmu(2), loop, duration=0.01, step=1e-3)
+        assert folders() == before
+    finally:
+        gc.enable()
+    assert res.t.size == 11
+
+
+def test_one_step_run_with_step_equal_to_the_duration():
+    """step == duration is allowed: one communication step, equal to the native RK4 step (stage)."""
+    loop = cache.closed_loop("line")
+    res = cosimulate(cache.plant_fmu(3), loop, duration=2e-3, step=2e-3, coupling="stage")
+    native = simulate(loop, 4e-3, 2e-3, method="rk4")  # the native path needs dt < duration
+    assert res.t.tolist() == [0.0, 2e-3] and res.meta["steps"] == 1
+    assert np.max(np.abs(res.states - native.states[:2])) < 1e-12
 
 
 def test_check_divergence_accepts_a_native_run_and_uses_its_whole_duration(line_run):
