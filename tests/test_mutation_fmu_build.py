@@ -227,12 +227,14 @@ def test_me2_fmu_without_sources_simulates_like_the_closed_form(me2):
 
     assert me2.fmi == 2 and me2.interface == "me" and me2.problems == () and me2.kind == "model"
     assert me2.to_dict()["interface"] == "ModelExchange" and me2.to_dict()["fmi_version"] == "2.0"
+    assert me2.fixed_step == build.DEFAULT_FIXED_STEP == 1e-3  # the documented default
     with zipfile.ZipFile(me2.path) as zf:
         names = zf.namelist()
     assert not [n for n in names if n.startswith("sources/")]
     assert f"binaries/{platform_folder(2)}/osc{fmpy.sharedLibraryExtension}" in names
     md = read_model_description(str(me2.path))
     assert md.fmiVersion == "2.0" and md.modelExchange is not None and md.coSimulation is None
+    assert float(md.defaultExperiment.stepSize) == 1e-3
     res = simulate_fmu(str(me2.path), stop_time=2.0, output_interval=0.05, relative_tolerance=1e-10)
     keep = np.r_[0, np.flatnonzero(np.diff(res["time"]) > 0) + 1]
     t, got = res["time"][keep], np.column_stack([res["pos"][keep], res["vel"][keep]])
@@ -292,3 +294,28 @@ def test_model_functions_report_a_function_that_fails_with_sx_and_mx():
     )  # fmt: skip
     with pytest.raises(RuntimeError, match="Function::call for 'f'"):
         model_functions(bad)
+
+
+def test_model_functions_without_states_or_without_outputs():
+    """Empty xdot / y: the directional derivative has an empty (0 x 1) part, the other by hand."""
+    t, u, p = ca.SX.sym("t"), ca.SX.sym("u"), ca.SX.sym("p")
+    x0, x1 = ca.SX.sym("x", 0), ca.SX.sym("x")
+    gain = ModelSpec(
+        identifier="gain", description="y = k u", states=(), inputs=(FMUVariable("u"),),
+        parameters=(FMUVariable("k", 2.0),), outputs=(FMUVariable("y"),),
+        function=ca.Function("f", [t, x0, u, p], [ca.SX(0, 1), p * u]),
+    )  # fmt: skip
+    _, _, fwd = model_functions(gain)
+    assert fwd.size_out(0) == (0, 1) and fwd.size_out(1) == (1, 1)
+    assert float(fwd(0.0, [], 3.0, 2.0, [], 1.0, 0.5)[1]) == pytest.approx(2.0 * 1.0 + 0.5 * 3.0, abs=1e-15)
+    lag = ModelSpec(
+        identifier="lag", description="x' = k (u - x)", states=(FMUVariable("x"),), inputs=(FMUVariable("u"),),
+        parameters=(FMUVariable("k", 2.0),), outputs=(),
+        function=ca.Function("f", [t, x1, u, p], [p * (u - x1), ca.SX(0, 1)]),
+    )  # fmt: skip
+    _, _, fwd = model_functions(lag)
+    assert fwd.size_out(0) == (1, 1) and fwd.size_out(1) == (0, 1)
+    # d(k (u - x)) = dk (u - x) + k (du - dx) at x = 1, u = 3, k = 2, dx = 0.25, du = 1, dk = 0.5
+    assert float(fwd(0.0, 1.0, 3.0, 2.0, 0.25, 1.0, 0.5)[0]) == pytest.approx(
+        0.5 * 2.0 + 2.0 * 0.75, abs=1e-15
+    )
