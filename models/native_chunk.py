@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,9 +40,10 @@ from dmeda_ctrl.errors import ModelError
 
 __all__ = ["NativeChunk", "ChunkGroup", "chunk_source", "load_chunk", "NATIVE_FLAGS", "DRIVER_DIGEST"]
 
-#: Compiler flags of the driver: internal calls bind to the library's own step, whatever
-#: other libraries of the process export under the same name.
-NATIVE_FLAGS = ("-O2", "-Wl,-Bsymbolic")
+#: Compiler flags of the driver.  On Linux ``-Bsymbolic`` binds the driver's call to the
+#: library's own step, whatever other libraries of the process export under the same name
+#: (macOS's two-level namespace does so by itself).
+NATIVE_FLAGS = ("-O2", "-Wl,-Bsymbolic") if sys.platform.startswith("linux") else ("-O2",)
 
 
 @dataclass(frozen=True)
