@@ -163,15 +163,16 @@ def test_mmas_reinitialises_after_reinit_after_stagnant_iterations(iterations):
         np.testing.assert_allclose(res.pheromone[~on], 0.8**since_reset * tau0, rtol=1e-12)
 
 
-def _stagnation_stop(history: list[float], stagnation: int) -> int:
-    """Iteration at which a run must stop: the first with *stagnation* consecutive
-    iterations without improvement (improvement: a decrease of more than 1e-12)."""
+def _stagnation_stop(history: list[float], stagnation: int, max_iterations: int) -> int:
+    """Length of the history a run must return: up to the first iteration with *stagnation*
+    consecutive iterations without improvement (a decrease of more than 1e-12, however
+    small), else *max_iterations*."""
     since = 0
     for it in range(1, len(history)):
         since = 0 if history[it] < history[it - 1] - 1e-12 else since + 1
         if since >= stagnation:
             return it + 1
-    return len(history)
+    return max_iterations
 
 
 def test_mmas_stagnation_restarts_at_every_small_improvement():
@@ -187,7 +188,7 @@ def test_mmas_stagnation_restarts_at_every_small_improvement():
         )
         assert res.found
         h = res.history
-        assert len(h) == res.iterations == _stagnation_stop(h, 3), seed
+        assert len(h) == res.iterations == _stagnation_stop(h, 3, 60), seed
         small += [h[k - 1] - h[k] for k in range(1, len(h)) if 1e-12 < h[k - 1] - h[k] < 1.0]
     assert small
 
@@ -289,6 +290,6 @@ def test_de_stagnation_restarts_at_every_small_improvement():
         ).solve(_random_problem(seed, 24, 0.25), seed=0)
         assert res.found
         h = res.history  # h[0]: after the initial population
-        assert len(h) == res.iterations + 1 == _stagnation_stop(h, 3), seed
+        assert len(h) == res.iterations + 1 == _stagnation_stop(h, 3, 41), seed
         small += [h[k - 1] - h[k] for k in range(1, len(h)) if 1e-12 < h[k - 1] - h[k] < 1.0]
     assert small

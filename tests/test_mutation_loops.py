@@ -223,3 +223,70 @@ def test_given_frequency_grid_is_used_and_peaks_are_refined(default_loops):
         assert a.Mt == pytest.approx(b.Mt, rel=1e-6)
         ratio = a.sensitivity_bandwidth_rad_s / b.sensitivity_bandwidth_rad_s
         assert 0.8 < ratio < 1.25
+
+
+@pytest.mark.parametrize("eso", [None, ESOGains.paper()], ids=["recommended", "paper"])
+def test_phase_margin_at_every_gain_crossover_found_by_bisection(eso):
+    """|L(jω)| = 1 located by bisection on a 20000-point grid (1e-3 ... 1e5 rad/s); the
+    reported phase margin is the smallest 180° + ∠L there and the gain crossover its
+    frequency (1e-9 relative).  With the paper's gains the yaw channel crosses at 0.3 rad/s,
+    a low frequency the margin computation must still see."""
+    from scipy.optimize import brentq
+
+    res = loop_analysis(eso=eso)
+    for c in res.channels:
+        A, B, C, D = (np.asarray(m, dtype=float) for m in (c.L.A, c.L.B, c.L.C, c.L.D))
+
+        def L(x, A=A, B=B, C=C, D=D):
+            """C (jωI − A)⁻¹ B + D by a dense solve (scalar or array ω)."""
+            x = np.atleast_1d(x)
+            M = 1j * x[:, None, None] * np.eye(A.shape[0]) - A
+            out = (C @ np.linalg.solve(M, np.broadcast_to(B, (x.size, *B.shape))))[:, 0, 0] + D[0, 0]
+            return out if out.size > 1 else complex(out[0])
+
+        w = np.logspace(-3, 5, 20000)
+        mag = np.abs(L(w))
+        ks = np.flatnonzero(np.diff(np.sign(mag - 1.0)) != 0)
+        xs = [brentq(lambda x: abs(L(x)) - 1.0, w[k], w[k + 1], xtol=1e-14, rtol=1e-13) for k in ks]
+        pms = [180.0 + math.degrees(np.angle(L(x))) for x in xs]
+        k = int(np.argmin(pms))
+        assert c.phase_margin_deg == pytest.approx(pms[k], rel=1e-9), c.channel
+        assert c.gain_crossover_rad_s == pytest.approx(xs[k], rel=1e-9), c.channel
+    if eso is not None:
+        assert res.channel("omega").gain_crossover_rad_s < 1.0
+
+
+# --------------------------------------------------------------------------- _reduce
+def _freq(sys, w):
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    if A.size == 0:
+        return np.full(w.shape, D[0, 0], dtype=complex)
+    M = 1j * w[:, None, None] * np.eye(A.shape[0]) - A
+    return (C @ np.linalg.solve(M, np.broadcast_to(B, (w.size, *B.shape))))[:, 0, 0] + D[0, 0]
+
+
+def test_reduce_keeps_exactly_the_controllable_and_observable_part():
+    """Kalman decomposition by hand: modes −1, −2 controllable and observable, −3 only
+    controllable, −4 only observable, mixed by a random similarity.  The reduction keeps
+    2 states (the Hankel rank rank(O·K), computed here), the poles −1, −2 and L(jω) (1e-9);
+    a single hidden state leaves a static gain; a static system is returned as it is."""
+    rng = np.random.default_rng(3)
+    A0 = np.diag([-1.0, -2.0, -3.0, -4.0])
+    B0 = np.array([[1.0], [2.0], [0.5], [0.0]])
+    C0 = np.array([[1.0, -1.0, 0.0, 3.0]])
+    T = rng.normal(size=(4, 4)) + 3 * np.eye(4)
+    Ti = np.linalg.inv(T)
+    sys = control.ss(T @ A0 @ Ti, T @ B0, C0 @ Ti, [[0.5]])
+    K = np.hstack([np.linalg.matrix_power(sys.A, k) @ sys.B for k in range(4)])
+    O = np.vstack([sys.C @ np.linalg.matrix_power(sys.A, k) for k in range(4)])
+    hankel_rank = np.linalg.matrix_rank(O @ K, tol=1e-9 * np.linalg.norm(O @ K))
+    red = loops._reduce(sys)
+    assert red.nstates == hankel_rank == 2
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(red.A).real), [-2.0, -1.0], rtol=1e-9)
+    w = np.logspace(-2, 2, 15)
+    np.testing.assert_allclose(_freq(red, w), _freq(sys, w), rtol=1e-9)
+    one = loops._reduce(control.ss([[-1.0]], [[0.0]], [[1.0]], [[2.0]]))  # uncontrollable
+    assert one.nstates == 0 and complex(_freq(one, w[:1])[0]) == pytest.approx(2.0)
+    static = control.ss([], [], [], [[1.5]])
+    assert loops._reduce(static).nstates == 0
+    assert complex(_freq(loops._reduce(static), w[:1])[0]) == pytest.approx(1.5)
