@@ -290,3 +290,17 @@ def test_reduce_keeps_exactly_the_controllable_and_observable_part():
     static = control.ss([], [], [], [[1.5]])
     assert loops._reduce(static).nstates == 0
     assert complex(_freq(loops._reduce(static), w[:1])[0]) == pytest.approx(1.5)
+
+
+# --------------------------------------------------------------------------- rhp_pole_count
+def test_rhp_count_rounding_floor_without_the_relative_tolerance():
+    """With ``axis_tol = 0`` only the rounding level decides: a real part of 0.5·100·n·ε·‖A‖
+    (what a backward-stable eigensolver may produce for a pole at 0) is on the axis, ten
+    times that level is a genuine RHP pole; a pole at +1e-3 is always counted."""
+    eps = np.finfo(float).eps
+    n, scale = 3, 2.0
+    level = 100.0 * n * eps * scale
+    for delta, expected in ((0.5 * level, 0), (10.0 * level, 1), (1e-3, 1), (-1e-3, 0)):
+        A = np.diag([-1.0, -2.0, delta])
+        assert np.linalg.norm(A, 2) == scale
+        assert loops.rhp_pole_count(A, axis_tol=0.0) == expected, delta
