@@ -304,3 +304,16 @@ def test_rhp_count_rounding_floor_without_the_relative_tolerance():
         A = np.diag([-1.0, -2.0, delta])
         assert np.linalg.norm(A, 2) == scale
         assert loops.rhp_pole_count(A, axis_tol=0.0) == expected, delta
+
+
+@pytest.mark.parametrize("rising", [True, False])
+def test_crossing_lies_between_the_grid_points_that_bracket_it(rising):
+    """|jω/(jω + 1)| rises through 1/√2 at ω = 1 exactly (|1/(jω + 1)| falls through it):
+    on a coarse grid the reported crossing must lie inside the bracketing interval
+    [0.5, 2] (log-log interpolation: |G|² = 0.2, 0.8 there, so 0.5·4^(ln 2.5 / ln 4) = 1.25 rising and
+    0.5·4^(ln 1.6 / ln 4) = 0.8 falling, to 1e-12)."""
+    g = control.tf([1.0, 0.0], [1.0, 1.0]) if rising else control.tf([1.0], [1.0, 1.0])
+    grid = np.array([0.1, 0.5, 2.0, 8.0, 32.0])
+    w = loops._crossing_bandwidth(g, grid, 1 / math.sqrt(2), rising)
+    assert 0.5 < w < 2.0
+    assert w == pytest.approx(1.25 if rising else 0.8, rel=1e-12)
