@@ -186,6 +186,11 @@ def test_yaw_friction_note_names_the_viscous_term():
         config, robot=dataclasses.replace(r, friction=(r.friction[0], r.friction[1], 0.0))
     )
     assert loop_analysis(no_yaw).notes == ()
+    weak = dataclasses.replace(
+        config, robot=dataclasses.replace(r, friction=(r.friction[0], r.friction[1], 0.5))
+    )
+    (note,) = loop_analysis(weak).notes  # any positive yaw friction, not only F_θ > 1 N·m
+    assert f"{0.5 / (r.inertia * r.friction_smoothing):.4g} 1/s" in note
 
 
 def test_direct_feedthrough_cannot_be_cut(monkeypatch):
