@@ -133,6 +133,40 @@ def test_astar_planner_options_and_result():
     assert a.heuristic == "octile" and d.heuristic == "none"
 
 
+@pytest.mark.parametrize("shape, seed", [((8, 9), 0), ((4, 4, 4), 3)])
+def test_astar_expansions_on_every_pair_of_a_small_map(shape, seed):
+    """Every start/goal pair of a small random map: the A* and Dijkstra optimum is scipy's
+    Dijkstra distance, no cell with ``g + h > C*`` is ever expanded (a heap whose order is
+    broken -- a stale position after a pop, say -- expands one too many somewhere), and the
+    full backward Dijkstra of :func:`cost_to_go` is scipy's distance field (the graph is
+    symmetric).  Exhaustive on purpose: a heap fault shows only for some pairs."""
+    blocked = np.random.default_rng(seed).random(shape) < 0.3
+    grid = grid_map(blocked)
+    cells = _cells(blocked)
+    adj = independent_adjacency(blocked)
+    free = [int(i) for i in np.flatnonzero(~blocked.ravel())]
+    octile = {g: np.array([_octile(c, cells[g]) for c in cells]) for g in free}
+    pairs = 0
+    for s in free:
+        dist = dijkstra(adj, indices=s)
+        np.testing.assert_allclose(cost_to_go(grid, s), dist, rtol=0, atol=EPS)
+        for g in free:
+            if g == s:
+                continue
+            for heuristic in (True, False):
+                res = astar_search(grid, s, g, heuristic=heuristic)
+                best = dist[g]
+                if math.isinf(best):
+                    assert not res.found
+                    continue
+                assert res.length == pytest.approx(best, abs=EPS)
+                f = dist + (octile[g] if heuristic else 0.0)
+                must, may = int(np.sum(f < best - EPS)), int(np.sum(f <= best + EPS))
+                assert must + 1 <= res.expanded <= may, (s, g, heuristic)
+                pairs += 1
+    assert pairs >= 1000
+
+
 # ------------------------------------------------------------------ MMAS
 def _mmas(**kw):
     return planner("mmas", **kw)
