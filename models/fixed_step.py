@@ -227,13 +227,31 @@ class FixedStepSimulator:
         native = self.native
         if native is not None:
 
-            def run_native(x0, times, p, noise, x_last, records, extremes, steps=None) -> None:  # type: ignore[no-untyped-def]
+            def run_native(
+                x0: np.ndarray,
+                times: np.ndarray,
+                p: np.ndarray,
+                noise: np.ndarray,
+                x_last: np.ndarray,
+                records: list[np.ndarray],
+                extremes: np.ndarray,
+                steps: int | None = None,
+            ) -> None:
                 native(runs, x0, times, p, noise, x_last, records, extremes, steps)
 
             return run_native
         buf, evaluate = (self.chunk if runs == 1 else self.mapped(runs)).buffer()
 
-        def run_casadi(x0, times, p, noise, x_last, records, extremes, steps=None) -> None:  # type: ignore[no-untyped-def]
+        def run_casadi(
+            x0: np.ndarray,
+            times: np.ndarray,
+            p: np.ndarray,
+            noise: np.ndarray,
+            x_last: np.ndarray,
+            records: list[np.ndarray],
+            extremes: np.ndarray,
+            steps: int | None = None,
+        ) -> None:
             for i, a in enumerate((x0, times, p, noise)):
                 point(buf.set_arg, i, a)
             point(buf.set_res, 0, x_last)

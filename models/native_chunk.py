@@ -198,8 +198,8 @@ class NativeChunk:
         extremes: np.ndarray | None,
         steps: int | None = None,
     ) -> None:
-        """Run *runs* chunks side by side; every array is contiguous float64 (not checked:
-        the simulator allocates them).
+        """Run *runs* chunks side by side on contiguous float64 arrays (checked: the driver
+        writes through raw pointers).
 
         Parameters
         ----------
@@ -219,13 +219,36 @@ class NativeChunk:
         Returns
         -------
         None
+
+        Raises
+        ------
+        ModelError
+            An array is not contiguous float64 or smaller than the driver reads or writes,
+            *steps* is not in 1..M, or the step failed.
         """
+        k = self.steps if steps is None else int(steps)
+        m, r = self.steps, int(runs)
+        if r < 1 or not 1 <= k <= m or len(records) != len(self.widths):
+            raise ModelError(f"native chunk: runs={runs}, steps={steps}, {len(records)} records do not fit")
+        need = [
+            (x0, self.n_state * r),
+            (times, k),
+            (p, self.n_p * r),
+            (noise, 2 * m * r),
+            (x_last, self.n_state * r),
+        ]
+        need += [(rec, w * m * r) for rec, w in zip(records, self.widths)]
+        if extremes is not None:
+            need.append((extremes, 3 * self.n_record * r))
+        for i, (a, size) in enumerate(need):
+            if a.dtype != np.float64 or not a.flags.c_contiguous or a.size < size:
+                raise ModelError(f"native chunk: array {i} must be contiguous float64 with >= {size} entries")
         pointers = self.pointers(len(records))
-        for i, r in enumerate(records):
-            pointers[i] = r.ctypes.data
+        for i, rec in enumerate(records):
+            pointers[i] = rec.ctypes.data
         self.at(
-            runs,
-            self.steps if steps is None else steps,
+            r,
+            k,
             x0.ctypes.data,
             times.ctypes.data,
             p.ctypes.data,

@@ -213,3 +213,38 @@ def test_every_driver_recipe_names_the_driver_version(monkeypatch, tmp_path):
     assert chunk_build._native_chunk(loop, 2e-3, 0, 150, "recipe", str(tmp_path)) is None
     assert benchmark._plain_native(loop, 2e-3, 150) is None
     assert len(seen) == 2 and all(nc.DRIVER_DIGEST in r for r in seen)
+
+
+def test_arrays_that_do_not_fit_are_refused_before_the_driver_writes():
+    """The driver writes through raw pointers: a short, strided or non-float64 array, or a
+    step count beyond M, is a ModelError, never memory corruption."""
+    loop = LOOPS["plain"]()
+    sim = fixed_step_simulator(loop, 2e-3, steps_per_chunk=150)
+    m = sim.steps_per_chunk
+    args = [np.zeros(sim.n_state), np.zeros(m), loop.p0.copy(), np.zeros((m, 2)), np.zeros(sim.n_state)]
+    records = [np.zeros((m, w)) for _, w in sim.groups]
+    ext = np.zeros((3, sim.n_record))
+    sim.native(1, *args, records, ext)  # fits
+    bad = [
+        ({"x0": np.zeros(sim.n_state - 1)}, "array 0 must be contiguous float64 with >= 9 entries"),
+        ({"noise": np.zeros((m, 4))[:, ::2]}, "array 3 must be contiguous"),
+        ({"x_last": np.zeros(sim.n_state, dtype=np.float32)}, "array 4 must be"),
+        ({"record": np.zeros((m - 1, records[0].shape[1]))}, "array 5 must be"),
+        ({"extremes": np.zeros(3)}, r"array \d+ must be"),
+    ]
+    names = ["x0", "times", "p", "noise", "x_last"]
+    for change, match in bad:
+        a, r, e = list(args), list(records), ext
+        for key, value in change.items():
+            if key in names:
+                a[names.index(key)] = value
+            elif key == "record":
+                r[0] = value
+            else:
+                e = value
+        with pytest.raises(ModelError, match=match):
+            sim.native(1, *a, r, e)
+    with pytest.raises(ModelError, match="do not fit"):
+        sim.native(1, *args, records, ext, steps=m + 1)
+    with pytest.raises(ModelError, match="do not fit"):
+        sim.native(1, *args, records[:-1], ext)
