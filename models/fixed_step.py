@@ -38,6 +38,7 @@ Delay
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import threading
@@ -226,20 +227,7 @@ class FixedStepSimulator:
         """
         native = self.native
         if native is not None:
-
-            def run_native(
-                x0: np.ndarray,
-                times: np.ndarray,
-                p: np.ndarray,
-                noise: np.ndarray,
-                x_last: np.ndarray,
-                records: list[np.ndarray],
-                extremes: np.ndarray,
-                steps: int | None = None,
-            ) -> None:
-                native(runs, x0, times, p, noise, x_last, records, extremes, steps)
-
-            return run_native
+            return functools.partial(native, runs)
         buf, evaluate = (self.chunk if runs == 1 else self.mapped(runs)).buffer()
 
         def run_casadi(
@@ -473,6 +461,7 @@ def _bound(
             run(states[odd], times[k0 : k0 + m], p, nz, states[1 - odd], rows, extremes)
 
         return run_casadi
+    native.check(1, x, times, p, nz, x_next, buffers, extremes)  # once: the chunks are offsets into these
     addresses = (x.ctypes.data, x_next.ctypes.data)
     t_at, p_at, nz_at, ext_at = times.ctypes.data, p.ctypes.data, nz.ctypes.data, extremes.ctypes.data
     bases = [(b.ctypes.data, b.strides[0]) for b in buffers]

@@ -226,6 +226,53 @@ class NativeChunk:
             An array is not contiguous float64 or smaller than the driver reads or writes,
             *steps* is not in 1..M, or the step failed.
         """
+        r, k = self.check(runs, x0, times, p, noise, x_last, records, extremes, steps)
+        pointers = self.pointers(len(records))
+        for i, rec in enumerate(records):
+            pointers[i] = rec.ctypes.data
+        self.at(
+            r,
+            k,
+            x0.ctypes.data,
+            times.ctypes.data,
+            p.ctypes.data,
+            noise.ctypes.data,
+            x_last.ctypes.data,
+            pointers,
+            None if extremes is None else extremes.ctypes.data,
+        )
+
+    def check(
+        self,
+        runs: int,
+        x0: np.ndarray,
+        times: np.ndarray,
+        p: np.ndarray,
+        noise: np.ndarray,
+        x_last: np.ndarray,
+        records: Sequence[np.ndarray],
+        extremes: np.ndarray | None,
+        steps: int | None = None,
+    ) -> tuple[int, int]:
+        """Check the arrays of :meth:`__call__` (a hot loop that calls :meth:`at` on offsets
+        into arrays checked once calls this first).
+
+        Parameters
+        ----------
+        runs, x0, times, p, noise, x_last, records, extremes, steps
+            As for :meth:`__call__`.
+
+        Returns
+        -------
+        (int, int)
+            R and the steps to run.
+
+        Raises
+        ------
+        ModelError
+            An array is not contiguous float64 or smaller than the driver reads or writes,
+            or *steps* is not in 1..M.
+        """
         k = self.steps if steps is None else int(steps)
         m, r = self.steps, int(runs)
         if r < 1 or not 1 <= k <= m or len(records) != len(self.widths):
@@ -243,20 +290,7 @@ class NativeChunk:
         for i, (a, size) in enumerate(need):
             if a.dtype != np.float64 or not a.flags.c_contiguous or a.size < size:
                 raise ModelError(f"native chunk: array {i} must be contiguous float64 with >= {size} entries")
-        pointers = self.pointers(len(records))
-        for i, rec in enumerate(records):
-            pointers[i] = rec.ctypes.data
-        self.at(
-            r,
-            k,
-            x0.ctypes.data,
-            times.ctypes.data,
-            p.ctypes.data,
-            noise.ctypes.data,
-            x_last.ctypes.data,
-            pointers,
-            None if extremes is None else extremes.ctypes.data,
-        )
+        return r, k
 
     @staticmethod
     def pointers(n: int) -> ctypes.Array[ctypes.c_void_p]:
