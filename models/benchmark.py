@@ -20,8 +20,12 @@ seconds at ``dt`` and times, in one process:
 
 Timings are wall-clock minima over ``repeats`` runs (CPU minima beside the main ones) and
 depend on the machine load: on a shared machine compare the ratios, not the absolute values.
-The layers of item 2–4 are timed in turn within every repeat (interleaved), so a drift of
-the machine's speed during the benchmark does not favour one of them.
+The layers of item 2–4 are timed in turn within every round (interleaved, the order reversed
+every other round), and every ratio is the median over the rounds of the ratio of that
+round's CPU times (``simulate_over_integration_of_minima`` keeps the ratio of the minima
+beside it): a machine whose speed changes by 2× from one second to the next (a shared one)
+then slows both sides of a ratio alike, where the minima of two layers may come from
+different fast moments.
 """
 
 from __future__ import annotations
@@ -33,7 +37,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -132,20 +137,40 @@ def numpy_closed_loop_rhs(t: float, s: np.ndarray, c: PaperLoopConstants) -> np.
     )
 
 
-def _interleaved(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[str, tuple[float, Any, float]]:
-    """Minimum wall time, last result and minimum CPU (process) time of each callable over
-    *repeats* rounds; every round calls them in turn (A B C, A B C, ...), so a machine whose
-    speed drifts (a shared one) slows them alike and their ratios stay fair."""
-    wall = dict.fromkeys(fns, math.inf)
-    cpu_time = dict.fromkeys(fns, math.inf)
-    last: dict[str, Any] = dict.fromkeys(fns)
-    for _ in range(max(1, repeats)):
-        for name, fn in fns.items():
-            start, cpu = time.perf_counter(), time.process_time()
-            last[name] = fn()
-            wall[name] = min(wall[name], time.perf_counter() - start)
-            cpu_time[name] = min(cpu_time[name], time.process_time() - cpu)
-    return {name: (wall[name], last[name], cpu_time[name]) for name in fns}
+@dataclass(frozen=True)
+class _Timed:
+    """One callable's timings over the interleaved rounds: minimum wall and CPU time [s], the
+    CPU and the wall time of every round (in round order), and the last result."""
+
+    wall: float
+    cpu: float
+    rounds: tuple[float, ...]
+    wall_rounds: tuple[float, ...]
+    result: Any
+
+
+def _interleaved(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[str, _Timed]:
+    """Time each callable over *repeats* rounds; every round calls them in turn, forwards in
+    even rounds and backwards in odd ones (A B C, C B A, ...), so a machine whose speed
+    drifts (a shared one) slows neighbours alike and :func:`_paired` ratios stay fair."""
+    names = list(fns)
+    cpu: dict[str, list[float]] = {name: [] for name in names}
+    wall: dict[str, list[float]] = {name: [] for name in names}
+    last: dict[str, Any] = dict.fromkeys(names)
+    for r in range(max(1, repeats)):
+        for name in names if r % 2 == 0 else reversed(names):
+            start, cpu_start = time.perf_counter(), time.process_time()
+            last[name] = fns[name]()
+            wall[name].append(time.perf_counter() - start)
+            cpu[name].append(time.process_time() - cpu_start)
+    return {n: _Timed(min(wall[n]), min(cpu[n]), tuple(cpu[n]), tuple(wall[n]), last[n]) for n in names}
+
+
+def _paired(numerator: Callable[[int], float], denominator: Sequence[float]) -> float:
+    """Median over the rounds r of ``numerator(r) / denominator[r]``: a ratio of neighbours
+    in time, robust to a machine whose speed changes between rounds (the ratio of two minima
+    is not: each minimum may come from a different fast moment)."""
+    return float(np.median([numerator(r) / d for r, d in enumerate(denominator)]))
 
 
 def _plain_chunk(loop: Any, dt: float, m: int) -> Any:
@@ -245,37 +270,44 @@ def _simulation_times(loop: Any, duration: float, dt: float, repeats: int) -> di
         },
         repeats,
     )
-    mapaccum_s, mapaccum_states, mapaccum_cpu = timed["integration_mapaccum"]
-    integ_s, states, integ_cpu = timed.get("integration", timed["integration_mapaccum"])
-    if not np.allclose(states, mapaccum_states, rtol=1e-9, atol=1e-12):
+    mapaccum = timed["integration_mapaccum"]
+    integ = timed.get("integration", mapaccum)
+    states = integ.result
+    if not np.allclose(states, mapaccum.result, rtol=1e-9, atol=1e-12):
         raise ModelError("the native and the mapaccum integration differ; the benchmark is void")
-    rec_s, _, rec_cpu = timed["recording"]
-    nomon_s, _, nomon_cpu = timed["no_monitor"]
-    sim_s, res, sim_cpu = timed["simulate"]
-    mon = res.meta["monitor"]
+    rec, nomon, sim_t = timed["recording"], timed["no_monitor"], timed["simulate"]
+    integ_s = integ.wall
+    mon = sim_t.result.meta["monitor"]
+
+    def over(t: _Timed, minus: _Timed | None = None) -> float:
+        return _paired(lambda r: t.rounds[r] - (minus.rounds[r] if minus else 0.0), integ.rounds)
+
     return {
         "states": states,
         "integration_s": integ_s,
-        "integration_cpu_s": integ_cpu,
+        "integration_cpu_s": integ.cpu,
         "integration_native": native is not None,
-        "integration_mapaccum_s": mapaccum_s,
-        "integration_mapaccum_cpu_s": mapaccum_cpu,
-        "recording_chunk_s": rec_s,
-        "recording_chunk_cpu_s": rec_cpu,
-        "simulate_s": sim_s,
-        "simulate_cpu_s": sim_cpu,
-        "simulate_no_monitor_s": nomon_s,
-        "simulate_no_monitor_cpu_s": nomon_cpu,
+        "integration_mapaccum_s": mapaccum.wall,
+        "integration_mapaccum_cpu_s": mapaccum.cpu,
+        "integration_mapaccum_over_native": over(mapaccum),
+        "recording_chunk_s": rec.wall,
+        "recording_chunk_cpu_s": rec.cpu,
+        "simulate_s": sim_t.wall,
+        "simulate_cpu_s": sim_t.cpu,
+        "simulate_no_monitor_s": nomon.wall,
+        "simulate_no_monitor_cpu_s": nomon.cpu,
         "monitor_s": mon["seconds"],
         "monitor_probes": mon["probes"],
-        "simulate_over_integration": sim_cpu / integ_cpu,
-        "outputs_and_metrics_share": (nomon_cpu - integ_cpu) / integ_cpu,
-        "outputs_share": (rec_cpu - integ_cpu) / integ_cpu,
-        "metrics_share": (nomon_cpu - rec_cpu) / integ_cpu,
-        "monitor_share": (sim_cpu - nomon_cpu) / integ_cpu,
-        "monitor_share_measured_inside": mon["seconds"] / integ_cpu,  # CPU / CPU
+        "rounds": len(integ.rounds),
+        "simulate_over_integration": over(sim_t),
+        "simulate_over_integration_of_minima": sim_t.cpu / integ.cpu,
+        "outputs_and_metrics_share": over(nomon, integ),
+        "outputs_share": over(rec, integ),
+        "metrics_share": over(nomon, rec),
+        "monitor_share": over(sim_t, nomon),
+        "monitor_share_measured_inside": mon["seconds"] / integ.cpu,  # CPU / CPU
         "realtime_factor_integration": duration / integ_s,
-        "realtime_factor_simulate": duration / sim_s,
+        "realtime_factor_simulate": duration / sim_t.wall,
     }
 
 
@@ -312,7 +344,8 @@ def _track_bound(out: dict[str, Any]) -> None:
 def _batch_times(loop: Any, duration: float, dt: float, runs: int) -> dict[str, Any]:
     """simulate_batch runs per second with 1 and 2 threads against a loop of single simulate
     calls over the same parameter sets (interleaved: the loop, the batch with 1 thread, with 2
-    threads in every round; each timing covers all *runs*, so the minima are alike)."""
+    threads in every round; each timing covers all *runs*).  Throughputs come from the minima;
+    the batch's gain over the loop is the median of the rounds' ratios (:func:`_paired`)."""
     p = np.tile(loop.p0, (runs, 1))
     p[:, loop.parameters.index("mass")] *= np.linspace(0.9, 1.1, runs)
     timed = _interleaved(
@@ -321,15 +354,17 @@ def _batch_times(loop: Any, duration: float, dt: float, runs: int) -> dict[str, 
             "batch_1": lambda: simulate_batch(loop, p, duration, dt, threads=1),
             "batch_2": lambda: simulate_batch(loop, p, duration, dt, threads=2),
         },
-        3,
+        5,
     )
-    single_s = timed["single"][0] / runs
+    single = timed["single"]
+    single_s = single.wall / runs
     out: dict[str, Any] = {"batch_runs": runs, "single_runs_per_s": 1.0 / single_s}
     for threads in (1, 2):
-        wall = timed[f"batch_{threads}"][0]
+        wall = timed[f"batch_{threads}"].wall
         out[f"batch_{threads}_thread_runs_per_s"] = runs / wall
         out[f"batch_{threads}_thread_runs_per_s_per_core"] = runs / wall / threads
-    out["batch_2_threads_over_single"] = out["batch_2_thread_runs_per_s"] * single_s
+    two = timed["batch_2"]  # throughput: wall times, the loop of singles and the batch of a round
+    out["batch_2_threads_over_single"] = _paired(lambda r: single.wall_rounds[r], two.wall_rounds)
     out["batch_goal_met"] = bool(out["batch_2_threads_over_single"] >= 1.6)
     return out
 

@@ -86,7 +86,9 @@ int dmeda_chunk(int runs, int steps, int m, const casadi_real* x0, const casadi_
       long at = (long)r * m + k;
       for (g = 0; g < n_xg; ++g) memcpy(rec[g] + at * X_W[g], xk + X_OFF[g], sizeof(casadi_real) * X_W[g]);
       if (er) for (i = 0; i < n_rec; ++i) {
-        er[i] = fmax(er[i], xk[i]); er[n_rec + i] = fmin(er[n_rec + i], xk[i]); er[2 * n_rec + i] += xk[i];
+        if (xk[i] > er[i]) er[i] = xk[i];  /* fmax / fmin without a libm call: NaN is skipped alike */
+        if (xk[i] < er[n_rec + i]) er[n_rec + i] = xk[i];
+        er[2 * n_rec + i] += xk[i];
       }
       arg[0] = xk; arg[1] = t + k; arg[2] = p + (long)r * n_p; arg[3] = noise + 2 * at;
       res[0] = xn; res[1] = n_y ? y : 0;

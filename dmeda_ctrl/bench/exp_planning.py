@@ -208,7 +208,7 @@ def _speed_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
             "integration alone as a compiled CasADi mapaccum chunk",
             data["integration_mapaccum_s"],
             T,
-            f"{data['integration_mapaccum_cpu_s'] / data['integration_cpu_s']:.2f}x the native loop (CPU)",
+            f"{data['integration_mapaccum_over_native']:.2f}x the native loop (CPU)",
         ),
         row(
             "recording chunk (states + every output per step, as simulate runs it)",
@@ -316,8 +316,9 @@ def speed(ctx: BenchContext) -> ExperimentResult:
         data=data,
     )
     res.notes.append(
-        "Shares are CPU-time ratios to the bare RK4 integration measured in the same process; wall times on a "
-        "shared machine vary with its load."
+        "Shares and ratios are CPU-time ratios to the bare RK4 integration measured in the same process: the "
+        "median over the interleaved rounds of each round's ratio (the batch's gain: of wall times). Times are "
+        "minima; wall times on a shared machine vary with its load."
     )
     return res
 
