@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import difflib
 import os
-from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -20,6 +20,7 @@ import numpy as np
 from dmeda_ctrl.errors import AnalysisError, ConfigError
 from dmeda_ctrl.models.batch import BatchResult, simulate_batch
 from dmeda_ctrl.options import require_int
+from dmeda_ctrl.workers import process_pool
 
 if TYPE_CHECKING:  # the spec's module imports this one
     from .robustness import LoopSpec
@@ -93,7 +94,7 @@ def map_tasks(
         with ThreadPoolExecutor(max_workers=workers) as pool:
             return list(pool.map(lambda t: fn(*t), tasks))
     if executor == "process":
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with process_pool(workers) as pool:
             futures = [pool.submit(fn, *t) for t in tasks]
             return [f.result() for f in futures]
     return _map_dask(fn, tasks, scheduler)

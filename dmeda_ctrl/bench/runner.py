@@ -24,6 +24,7 @@ import numpy as np
 
 from dmeda_ctrl.errors import BenchmarkError, ConfigError
 from dmeda_ctrl.extras import missing_extra
+from dmeda_ctrl.workers import process_pool
 
 try:
     from tqdm import tqdm
@@ -210,7 +211,7 @@ class Executor:
                 return out
             if self.kind == "process":
                 if self._pool is None:
-                    self._pool = ProcessPoolExecutor(max_workers=self.workers)
+                    self._pool = process_pool(self.workers)
                 futures = {self._pool.submit(run_task, t): i for i, t in enumerate(tasks)}
                 results: list[Any] = [None] * len(tasks)
                 for fut in as_completed(futures):

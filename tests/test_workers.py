@@ -1,0 +1,76 @@
+"""Process-pool workers end when the process that made them is killed."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc (Linux)")
+
+_PARENT = textwrap.dedent(
+    """
+    import os, sys, time
+    from concurrent.futures import ProcessPoolExecutor
+    from dmeda_ctrl.workers import process_pool
+
+    def hold(folder):
+        open(os.path.join(folder, str(os.getpid())), "w").close()
+        time.sleep(120)
+
+    if __name__ == "__main__":
+        folder, kind = sys.argv[1], sys.argv[2]
+        pool = process_pool(2, poll=0.1) if kind == "watched" else ProcessPoolExecutor(2)
+        for _ in range(2):
+            pool.submit(hold, folder)
+        time.sleep(120)
+    """
+)
+
+
+def _alive(pid: int) -> bool:
+    """Running or sleeping (a zombie, or no process, is not alive)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state not in ("Z", "X")
+
+
+def _workers_after_parent_killed(tmp_path: Path, kind: str, wait: float) -> list[int]:
+    script = tmp_path / "parent.py"
+    script.write_text(_PARENT)
+    folder = tmp_path / kind
+    folder.mkdir()
+    parent = subprocess.Popen([sys.executable, str(script), str(folder), kind])
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(folder.iterdir())) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        pids = [int(p.name) for p in folder.iterdir()]
+        assert len(pids) == 2, "the workers did not start"
+    finally:
+        parent.send_signal(signal.SIGKILL)
+        parent.wait()
+    deadline = time.monotonic() + wait
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return [p for p in pids if _alive(p)]
+
+
+def test_watched_workers_end_when_their_parent_is_killed(tmp_path):
+    assert _workers_after_parent_killed(tmp_path, "watched", 10.0) == []
+
+
+def test_plain_pool_workers_outlive_a_killed_parent(tmp_path):
+    """The control: without the watchdog the workers stay (so the test above can fail)."""
+    left = _workers_after_parent_killed(tmp_path, "plain", 2.0)
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert len(left) == 2
