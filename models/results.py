@@ -418,7 +418,11 @@ def run_metrics(
 
 
 def record_result(
-    loop: ClosedLoop, times: np.ndarray, record: dict[str, np.ndarray], meta: dict[str, Any]
+    loop: ClosedLoop,
+    times: np.ndarray,
+    record: dict[str, np.ndarray],
+    meta: dict[str, Any],
+    metrics: TrackingMetrics | None = None,
 ) -> SimulationResult:
     """The :class:`SimulationResult` of a fixed-step record (row k = sample k, no re-evaluation).
 
@@ -433,6 +437,9 @@ def record_result(
         (arrays (N, size); :func:`~.fixed_step.integrate`).
     meta : dict
         Run metadata.
+    metrics : TrackingMetrics, optional
+        The run's metrics, if already accumulated chunk by chunk (:func:`run_metrics`'s
+        definitions); default: computed here from the whole record.
 
     Returns
     -------
@@ -451,6 +458,6 @@ def record_result(
         z2=sig["z2"],
         xt=sig["xt"],
         errors=sig["e"],
-        metrics=run_metrics(loop, times, states, sig),
+        metrics=metrics if metrics is not None else run_metrics(loop, times, states, sig),
         meta=meta,
     )

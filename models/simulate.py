@@ -46,6 +46,7 @@ from .fixed_step import DELAY_METHODS, FixedStepSimulator, fixed_step_simulator,
 from .integrators import rk4_step
 from .monitor import DivergenceMonitor, MonitorOptions, divergence_monitor
 from .results import SimulationResult, assemble_result, cached_output_function, output_function, record_result
+from .run_metrics import MetricsAccumulator
 
 __all__ = [
     "SimulationResult",
@@ -187,19 +188,23 @@ def _simulate_fixed(
     meta: dict[str, Any],
 ) -> SimulationResult:
     x_start = initial_state(loop, sim, x0, p)
+    times = loop.t0 + sim.dt * np.arange(n_steps + 1)
     mon: DivergenceMonitor | None = None
-    on_chunk = None
     if options is not None:
         mon = divergence_monitor(loop, n_steps * sim.dt, sim.dt, "rk4", x0, p, bool(sim.n_shift), options)
         head = x_start[loop.n_core : loop.n_core + sim.delay_width] if sim.n_shift else None
         mon.start(loop.t0, x_start[: sim.n_record], head)
+    # the metrics take each chunk while it is still in the cache (as a batch run does)
+    metrics = MetricsAccumulator(loop.t0, loop.disturbance.profile.edges_until(float(times[-1])))
 
-        def on_chunk(times: np.ndarray, rec: dict[str, np.ndarray], extremes: np.ndarray | None) -> None:
-            mon.check_chunk(times, rec["states"], rec.get("applied"), extremes)
+    def on_chunk(chunk_times: np.ndarray, rec: dict[str, np.ndarray], extremes: np.ndarray | None) -> None:
+        rows = sim.signals(rec)
+        if mon is not None:
+            mon.check_chunk(chunk_times, rows["states"], rows.get("applied"), extremes)
+        metrics.add(chunk_times, rows["states"], rows["ref"], rows["e"], rows["z2"], rows["xt"], rows["vc"])
 
     noise = (loop.options.noise, make_rng(seed)) if loop.options.noise > 0 else None
     rec = integrate(sim, x_start, p, n_steps + 1, loop.t0, noise, on_chunk)
-    times = loop.t0 + sim.dt * np.arange(n_steps + 1)
     if mon is None:
         _final_check(times, rec["states"])
     else:
@@ -211,7 +216,7 @@ def _simulate_fixed(
         meta.update(delay=loop.options.delay, delay_method=f"pade{loop.options.pade_order}")
     else:
         meta["delay"] = 0.0
-    return record_result(loop, times, rec, meta)
+    return record_result(loop, times, rec, meta, metrics.result())
 
 
 def simulate(

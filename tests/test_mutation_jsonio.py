@@ -11,6 +11,7 @@ import importlib.metadata
 import json
 import math
 import platform
+import sys
 from pathlib import PurePosixPath
 
 import numpy as np
@@ -24,20 +25,42 @@ def test_schema_version_is_one():
     assert JSON_SCHEMA == 1
 
 
-def test_versions_name_each_package_or_none(monkeypatch):
+def test_versions_name_each_package_or_none():
     v = versions()
     assert list(v) == ["dmeda_ctrl", "casadi", "control", "fmpy", "numpy", "scipy", "python"]
     assert v["dmeda_ctrl"] == __version__ and v["python"] == platform.python_version()
-    assert v["numpy"] == importlib.metadata.version("numpy")
+    for dist in ("casadi", "control", "fmpy", "numpy", "scipy"):  # the three sources agree
+        assert v[dist] == importlib.metadata.version(dist), dist
 
-    def missing(name):
+
+def test_versions_come_from_the_module_then_the_dist_info_then_metadata(monkeypatch, tmp_path):
+    import types
+
+    monkeypatch.setitem(sys.modules, "casadi", types.SimpleNamespace(__version__="7.7"))
+    monkeypatch.setitem(sys.modules, "control", types.SimpleNamespace(__version__=None))  # not a str
+    for name in ("control", "fmpy", "numpy", "scipy"):
+        if name != "control":
+            monkeypatch.delitem(sys.modules, name, raising=False)
+    (tmp_path / "Control-8.8.dist-info").mkdir()  # case-insensitive, first on the path wins
+    (tmp_path / "numpy-6.6.dist-info").mkdir()
+    (tmp_path / "numpy-6.6.dist-info.bak").mkdir()  # not a dist-info folder
+    (tmp_path / "numpyx-5.5.dist-info").mkdir()  # another distribution
+    monkeypatch.setattr(sys, "path", [str(tmp_path / "missing"), str(tmp_path)])
+
+    def metadata(name):
         if name == "fmpy":
             raise importlib.metadata.PackageNotFoundError(name)
         return "9.9"
 
-    monkeypatch.setattr(importlib.metadata, "version", missing)  # the module jsonio imports on call
+    monkeypatch.setattr(importlib.metadata, "version", metadata)  # the module jsonio imports last
     v = versions()
-    assert v["fmpy"] is None and v["casadi"] == "9.9" and v["scipy"] == "9.9"
+    assert (v["casadi"], v["control"], v["numpy"], v["scipy"], v["fmpy"]) == (
+        "7.7",
+        "8.8",
+        "6.6",
+        "9.9",
+        None,
+    )
 
 
 @pytest.mark.parametrize(

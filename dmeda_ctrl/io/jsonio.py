@@ -10,6 +10,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
+import sys
 from typing import Any
 
 import numpy as np
@@ -22,6 +24,33 @@ __all__ = ["JSON_SCHEMA", "versions", "to_jsonable", "dumps_json"]
 JSON_SCHEMA = 1
 
 
+def _installed_version(dist: str) -> str | None:
+    """Version of the installed distribution *dist* (``None``: not installed).
+
+    A module already imported tells its own ``__version__``; otherwise the first
+    ``<dist>-<version>.dist-info`` folder on :data:`sys.path` (the one an import would use);
+    :mod:`importlib.metadata` (slow to import) only when neither answers."""
+    version = getattr(sys.modules.get(dist), "__version__", None)
+    if isinstance(version, str):
+        return version
+    pattern = re.compile(rf"{re.escape(dist)}-([^-]+)\.dist-info", re.IGNORECASE)
+    for entry in sys.path:
+        try:
+            names = os.listdir(entry or ".")
+        except OSError:
+            continue
+        for name in names:
+            match = pattern.fullmatch(name)
+            if match:
+                return match.group(1)
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
 def versions() -> dict[str, str | None]:
     """Versions of dmeda_ctrl and of the packages its numbers depend on.
 
@@ -31,15 +60,11 @@ def versions() -> dict[str, str | None]:
         ``{"dmeda_ctrl", "casadi", "control", "fmpy", "numpy", "scipy", "python"}`` to version
         strings (``None`` for a package that is not installed).
     """
-    import importlib.metadata  # not at import time: it costs a noticeable part of start-up
     import platform
 
     out: dict[str, str | None] = {"dmeda_ctrl": __version__}
     for dist in ("casadi", "control", "fmpy", "numpy", "scipy"):
-        try:
-            out[dist] = importlib.metadata.version(dist)
-        except importlib.metadata.PackageNotFoundError:
-            out[dist] = None
+        out[dist] = _installed_version(dist)
     out["python"] = platform.python_version()
     return out
 
