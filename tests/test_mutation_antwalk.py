@@ -207,3 +207,136 @@ def test_deposit_many_by_hand():
     deposit_many(tau, 0.2, paths, dirs, lens, amounts, 0.05)
     np.testing.assert_allclose(tau, want, rtol=0, atol=1e-15)
     assert tau[0, 2] == 0.05 and tau[2, 0] == pytest.approx(0.04 * 0.8 + 0.25, abs=1e-15)
+
+
+# ------------------------------------------------------- walks against a pure-Python replica
+def _replica(nbr, cost, tau, log_eta, alpha, beta, q0, start, goal, n_ants, seed):
+    """The documented walk, written independently in plain Python: tabu set, step back at a
+    dead end (the dead end stays tabu), arg-max (first slot) with probability q0, else the
+    roulette over exp(e − e_max) in slot order.  numba's ``np.random`` after ``seed(s)`` draws
+    the same doubles as ``numpy.random.RandomState(s)`` (checked in the test)."""
+    rs = np.random.RandomState(seed)
+    walks, seen = [], set()
+    for _ in range(n_ants):
+        stack, steps, tabu = [start], [], {start}
+        while stack and stack[-1] != goal:
+            cur = stack[-1]
+            seen.add(cur)
+            options = [
+                (k, alpha * math.log(tau[cur, k]) + beta * log_eta[cur, k])
+                for k in range(nbr.shape[1])
+                if nbr[cur, k] >= 0 and int(nbr[cur, k]) not in tabu and log_eta[cur, k] > -np.inf
+            ]
+            if not options:
+                stack.pop()
+                if steps:
+                    steps.pop()
+                continue
+            emax = max(e for _, e in options)
+            best = next(k for k, e in options if e == emax)
+            if q0 > 0.0 and rs.random_sample() < q0:
+                choice = best
+            else:
+                weights = [(k, math.exp(e - emax)) for k, e in options]
+                r, acc, choice = rs.random_sample() * sum(w for _, w in weights), 0.0, best
+                for k, w in weights:
+                    acc += w
+                    if r < acc:
+                        choice = k
+                        break
+            nxt = int(nbr[cur, choice])
+            stack.append(nxt)
+            steps.append(choice)
+            tabu.add(nxt)
+        if stack:
+            walks.append((stack, steps, sum(float(cost[k]) for k in steps)))
+        else:
+            walks.append(([], [], math.inf))
+    return walks, seen
+
+
+def _maze(shape, seed, fill):
+    rng = np.random.default_rng(seed)
+    blocked = rng.random(shape) < fill
+    blocked.flat[0] = blocked.flat[-1] = False
+    return grid_map(blocked)
+
+
+@pytest.mark.parametrize(("shape", "maze", "q0"), [((9, 11), 4, 0.0), ((9, 11), 4, 0.5), ((3, 4, 5), 0, 0.3)])
+def test_walks_equal_a_pure_python_replica_draw_for_draw(shape, maze, q0):
+    """Three successive calls of 40 ants on a random maze (dead ends, backtracking, every
+    2-D direction slot used), random pheromone, goal heuristic, start at the far corner from the
+    goal: every path, direction slot, length (exact), the cells read, the stamps and the
+    global best equal the replica's."""
+    from dmeda_ctrl.planners.antwalk import Colony
+
+    grid = _maze(shape, maze, 0.3 if len(shape) == 2 else 0.25)  # seeds with the goal reachable
+    start, goal = grid.n_cells - 1, 0
+    colony = Colony(grid, start, goal, "goal", 0.1, 40, 1.0)
+    colony.tau[:] = np.random.default_rng(5).uniform(0.2, 3.0, colony.tau.shape)
+    alpha, beta, seen, lengths = 1.3, 2.2, set(), []
+    for call in range(3):
+        rng_seed = 100 + call
+        seed = int(np.random.default_rng(rng_seed).integers(0, 2**31 - 1))
+        want, want_seen = _replica(
+            grid.neighbours,
+            grid.step_cost,
+            colony.tau,
+            colony.log_eta,
+            alpha,
+            beta,
+            q0,
+            start,
+            goal,
+            40,
+            seed,
+        )
+        best = colony.walk(40, alpha, beta, q0, np.random.default_rng(rng_seed))
+        seen |= want_seen
+        assert colony.stamp == 40 * (call + 1) and colony.walks == 40 * (call + 1)
+        for a, (path, steps, length) in enumerate(want):
+            got_path, got_dirs, got_length = colony.ant(a)
+            assert got_path.tolist() == path and got_dirs[: len(steps)].tolist() == steps
+            assert got_length == length
+        lengths += [length for _, _, length in want]
+        assert best == int(np.argmin([length for _, _, length in want]))
+        assert colony.best_length == min(lengths)
+        assert np.flatnonzero(colony.seen).tolist() == sorted(seen) and colony.seen.max() == 1
+    used = {k for _, steps, _ in want for k in steps}
+    assert np.isfinite(lengths).all()
+    if len(shape) == 2:  # slot 0 among them: an arg-max "best = 0" is no dead end
+        assert used == set(range(8))
+
+
+def test_numba_draws_equal_random_state():
+    """The replica's premise: after ``np.random.seed(s)`` numba draws RandomState(s)'s doubles."""
+    from numba import njit
+
+    @njit
+    def draws(seed, n):
+        np.random.seed(seed)
+        out = np.empty(n)
+        for i in range(n):
+            out[i] = np.random.random()
+        return out
+
+    for seed in (0, 7, 2**31 - 2):
+        assert np.array_equal(draws(seed, 200), np.random.RandomState(seed).random_sample(200))
+
+
+def test_failed_walks_overwrite_the_buffers_of_earlier_successes():
+    """A colony that walked successfully, then with every move into the goal removed: the
+    second call's ants all fail, with lens 0 and length inf in every slot (no stale values),
+    and the global best stays the first call's."""
+    from dmeda_ctrl.planners.antwalk import Colony
+
+    grid = grid_map(np.zeros((3, 4), dtype=bool))
+    goal = grid.index((3, 2))
+    colony = Colony(grid, 0, goal, "goal", 0.1, 6, 1.0)
+    assert colony.walk(6, 1.0, 2.0, 0.0, np.random.default_rng(0)) >= 0
+    assert (colony.lens[:6] >= 4).all() and np.isfinite(colony.lengths[:6]).all()
+    first = colony.best_length
+    colony.log_eta[grid.neighbours == goal] = -np.inf
+    assert colony.walk(6, 1.0, 2.0, 0.0, np.random.default_rng(1)) == -1
+    assert (colony.lens[:6] == 0).all() and np.isinf(colony.lengths[:6]).all()
+    assert colony.best_length == first and colony.stamp == 12

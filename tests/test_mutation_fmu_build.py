@@ -319,3 +319,36 @@ def test_model_functions_without_states_or_without_outputs():
     assert float(fwd(0.0, 1.0, 3.0, 2.0, 0.25, 1.0, 0.5)[0]) == pytest.approx(
         0.5 * 2.0 + 2.0 * 0.75, abs=1e-15
     )
+
+
+def test_compile_failure_without_an_error_line_reports_the_first_300_characters(tmp_path, monkeypatch):
+    """A compiler failing with no line containing "error": the message carries the stripped
+    stderr cut at exactly 300 characters (a fake compiler script, exit 3)."""
+    text = "w" * 299 + "Z" + "tail that must not appear"
+    script = tmp_path / "fakecc"
+    script.write_text(f"#!/bin/sh\nprintf '  {text}\\n' >&2\nexit 3\n")
+    script.chmod(0o755)
+    monkeypatch.setenv("CC", str(script))
+    with pytest.raises(FMUError) as info:
+        build.compile_library(tmp_path / "main.c", tmp_path / "out.so")
+    assert str(info.value) == f"C compiler fakecc failed (exit 3): {'w' * 299}Z"
+
+
+def test_export_target_must_end_in_fmu(tmp_path, monkeypatch):
+    """A target without the .fmu suffix is refused before anything is built or written; the
+    suffix check ignores case (compile and validation faked: no C build)."""
+    built: list[Path] = []
+
+    def fake_compile(main: Path, output: Path) -> Path:
+        built.append(output)
+        output.write_bytes(b"not a library")
+        return output
+
+    monkeypatch.setattr(build, "compile_library", fake_compile)
+    monkeypatch.setattr(build, "validate_file", lambda path: [])
+    for name in ("osc.zip", "osc", "osc.fmu.tmp"):
+        with pytest.raises(FMUInputError, match=rf"must end in \.fmu, got '{name}'$"):
+            export_spec(_spec(), tmp_path / name)
+    assert not built and not list(tmp_path.iterdir())
+    ok = export_spec(_spec(), tmp_path / "OSC.FMU")
+    assert ok.path == tmp_path / "OSC.FMU" and ok.path.is_file() and len(built) == 1
