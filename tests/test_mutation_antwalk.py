@@ -274,7 +274,7 @@ def test_walks_equal_a_pure_python_replica_draw_for_draw(shape, maze, q0):
     start, goal = grid.n_cells - 1, 0
     colony = Colony(grid, start, goal, "goal", 0.1, 40, 1.0)
     colony.tau[:] = np.random.default_rng(5).uniform(0.2, 3.0, colony.tau.shape)
-    alpha, beta, seen, lengths = 1.3, 2.2, set(), []
+    alpha, beta, seen, lengths, best_walk = 1.3, 2.2, set(), [], ([], [], math.inf)
     for call in range(3):
         rng_seed = 100 + call
         seed = int(np.random.default_rng(rng_seed).integers(0, 2**31 - 1))
@@ -299,8 +299,12 @@ def test_walks_equal_a_pure_python_replica_draw_for_draw(shape, maze, q0):
             assert got_path.tolist() == path and got_dirs[: len(steps)].tolist() == steps
             assert got_length == length
         lengths += [length for _, _, length in want]
+        top = want[int(np.argmin([length for _, _, length in want]))]  # the iteration best
+        if top[2] < best_walk[2] - 1e-12:  # replaces the global best only if shorter
+            best_walk = top
         assert best == int(np.argmin([length for _, _, length in want]))
-        assert colony.best_length == min(lengths)
+        assert colony.best_length == min(lengths) == best_walk[2]
+        assert colony.best_path.tolist() == best_walk[0] and colony.best_dirs[:-1].tolist() == best_walk[1]
         assert np.flatnonzero(colony.seen).tolist() == sorted(seen) and colony.seen.max() == 1
     used = {k for _, steps, _ in want for k in steps}
     assert np.isfinite(lengths).all()
@@ -340,3 +344,103 @@ def test_failed_walks_overwrite_the_buffers_of_earlier_successes():
     assert colony.walk(6, 1.0, 2.0, 0.0, np.random.default_rng(1)) == -1
     assert (colony.lens[:6] == 0).all() and np.isinf(colony.lengths[:6]).all()
     assert colony.best_length == first and colony.stamp == 12
+
+
+def test_an_equally_long_walk_does_not_replace_the_global_best():
+    """Routes A = east, south-east and B = south-east, east (both 1 + √2, the same double)
+    on a 3 x 2 grid, forced one after the other by greedy walks (q0 = 1): the global best
+    stays A, and a longer route C (3) does not replace it either."""
+    from dmeda_ctrl.planners.antwalk import Colony
+
+    grid = grid_map(np.zeros((2, 3), dtype=bool))
+    s, a_mid, b_mid, g = (grid.index(c) for c in ((0, 0), (1, 0), (1, 1), (2, 1)))
+    east, se = _slot(grid, (1, 0)), _slot(grid, (1, 1))
+    colony = Colony(grid, s, g, "local", 0.1, 2, 1.0)
+    colony.log_eta[:] = -np.inf
+    colony.log_eta[s, [east, se]] = colony.log_eta[a_mid, se] = colony.log_eta[b_mid, east] = 0.0
+    colony.tau[s, east] = 2.0  # A first
+    colony.walk(2, 1.0, 1.0, 1.0, np.random.default_rng(0))
+    assert colony.best_path.tolist() == [s, a_mid, g] and colony.best_length == 1.0 + math.sqrt(2)
+    colony.tau[s, east], colony.tau[s, se] = 1.0, 2.0  # now B
+    colony.walk(2, 1.0, 1.0, 1.0, np.random.default_rng(0))
+    assert colony.ant(0)[0].tolist() == [s, b_mid, g] and colony.ant(0)[2] == colony.best_length
+    assert colony.best_path.tolist() == [s, a_mid, g] and colony.best_dirs[:2].tolist() == [east, se]
+    colony.log_eta[s, _slot(grid, (1, 0))] = -np.inf
+    colony.log_eta[s, _slot(grid, (1, 1))] = -np.inf
+    colony.log_eta[s, _slot(grid, (0, 1))] = colony.log_eta[grid.index((0, 1)), east] = 0.0
+    colony.log_eta[grid.index((1, 1)), east] = 0.0  # C = south, east, east: 3 > 1 + √2
+    colony.walk(1, 1.0, 1.0, 1.0, np.random.default_rng(0))
+    assert colony.ant(0)[2] == 3.0 and colony.best_length == 1.0 + math.sqrt(2)
+
+
+# ------------------------------------------------------------------ Colony.improve (local search)
+def _set_ant(colony, a, cells):
+    """Write a path given as (x, y) cells into ant *a*'s buffers; its length by coordinates."""
+    grid = colony.grid
+    idx = [grid.index(c) for c in cells]
+    steps = [_slot(grid, tuple(np.subtract(q, p))) for p, q in zip(cells, cells[1:])]
+    colony.paths[a, : len(idx)] = idx
+    colony.dirs[a, : len(steps)] = steps
+    colony.lens[a] = len(idx)
+    colony.lengths[a] = sum(math.dist(p, q) for p, q in zip(cells, cells[1:]))
+    return idx, steps
+
+
+@pytest.mark.parametrize("mode", ["window", "shortcut"])
+def test_improve_straightens_a_zigzag_and_keeps_optimal_paths(mode):
+    """Open 6 x 5 grid: a right/down zigzag from (0, 0) to (k, k) becomes the diagonal, the
+    unique shortest path (length k√2, 1e-12; for k = 1 the gain 2 − √2 is below 1), written
+    into the ant's buffers with its direction slots, and offered as the global best.  Two
+    equally long paths to (2, 1) are optimal: kept as they are (same buffers, same length)."""
+    from dmeda_ctrl.planners.antwalk import Colony
+
+    grid = grid_map(np.zeros((5, 6), dtype=bool))
+    colony = Colony(grid, 0, grid.index((3, 3)), "local", 0.1, 4, 1.0, local_search=mode)
+    diag = _slot(grid, (1, 1))
+    for k in (3, 1):  # the second is shorter: it replaces the global best
+        zigzag = [(0, 0)] + [c for i in range(k) for c in ((i + 1, i), (i + 1, i + 1))]
+        _set_ant(colony, 0, zigzag)
+        assert colony.lengths[0] == 2 * k
+        new = colony.improve(0)
+        path, dirs, length = colony.ant(0)
+        assert new == length and abs(new - k * math.sqrt(2)) < 1e-12
+        assert path.tolist() == [grid.index((i, i)) for i in range(k + 1)]
+        assert dirs[:k].tolist() == [diag] * k and colony.lens[0] == k + 1
+        assert colony.best_length == new and colony.best_path.tolist() == path.tolist()
+        assert colony.best_dirs[:k].tolist() == [diag] * k
+    for cells in ([(0, 0), (1, 0), (2, 1)], [(0, 0), (1, 1), (2, 1)]):
+        idx, steps = _set_ant(colony, 1, cells)
+        before = colony.dirs[1].copy()
+        assert colony.improve(1) == 1.0 + math.sqrt(2)
+        assert colony.ant(1)[0].tolist() == idx and np.array_equal(colony.dirs[1], before)
+        assert colony.lengths[1] == 1.0 + math.sqrt(2)
+    assert colony.best_length == math.sqrt(2)  # the optimal paths of length 1 + √2 did not replace it
+
+
+def test_window_search_results_are_cached_per_path_and_none_leaves_the_ant():
+    """The same path improved twice runs the window search once (one cache hit), with the
+    same result; ``local_search="none"`` returns the length and leaves the buffers alone."""
+    from dmeda_ctrl.planners.antwalk import Colony
+    from dmeda_ctrl.planners.localsearch import LocalSearch
+
+    grid = grid_map(np.zeros((5, 6), dtype=bool))
+    colony = Colony(grid, 0, grid.index((2, 2)), "local", 0.1, 3, 1.0, local_search="window")
+    defaults = LocalSearch(grid)
+    assert (colony.ls.window, colony.ls.radius, colony.ls.max_passes) == (
+        defaults.window,
+        defaults.radius,
+        defaults.max_passes,
+    )
+    zigzag = [(0, 0), (1, 0), (1, 1), (2, 1), (2, 2)]
+    for a in (0, 1):
+        _set_ant(colony, a, zigzag)
+    assert colony.improve(0) == colony.improve(1) == 2 * math.sqrt(2) and colony.ls_cache_hits == 1
+    assert (
+        colony.ant(0)[0].tolist() == colony.ant(1)[0].tolist() == [0, grid.index((1, 1)), grid.index((2, 2))]
+    )
+    _set_ant(colony, 2, zigzag)
+    assert colony.improve(2) == 2 * math.sqrt(2) and colony.ls_cache_hits == 2
+    plain = Colony(grid, 0, grid.index((2, 2)), "local", 0.1, 1, 1.0)
+    idx, _ = _set_ant(plain, 0, zigzag)
+    assert plain.ls is None and plain.improve(0) == 4.0 and plain.ant(0)[0].tolist() == idx
+    assert plain.best_or_empty().size == 0 and not plain.read_cells()["local_search"].any()
