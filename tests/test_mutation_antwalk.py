@@ -444,3 +444,38 @@ def test_window_search_results_are_cached_per_path_and_none_leaves_the_ant():
     idx, _ = _set_ant(plain, 0, zigzag)
     assert plain.ls is None and plain.improve(0) == 4.0 and plain.ant(0)[0].tolist() == idx
     assert plain.best_or_empty().size == 0 and not plain.read_cells()["local_search"].any()
+
+
+def test_warm_start_pheromone_is_copied_and_unreachable_is_known_only_to_the_oracle():
+    """A warm-start table is copied (the caller's array survives an MMAS update unchanged);
+    ``unreachable`` is True only for the oracle with an infinite cost-to-go at the start."""
+    from dmeda_ctrl.planners.antwalk import Colony
+
+    grid = grid_map(np.zeros((1, 3), dtype=bool))
+    warm = np.full(grid.neighbours.shape, 0.7)
+    colony = Colony(grid, 0, 2, "goal", 0.1, 1, 5.0, pheromone=warm)
+    assert colony.tau is not warm and np.array_equal(colony.tau, warm)
+    colony.walk(1, 1.0, 1.0, 0.0, np.random.default_rng(0))
+    path, dirs, length = colony.ant(0)
+    colony.mmas_update(path, dirs, length, rho=0.5, q=1.0, ratio=10.0)
+    assert (warm == 0.7).all() and not np.array_equal(colony.tau, warm)
+    assert not colony.unreachable and not Colony(grid, 0, 2, "field", 0.1, 1, 1.0).unreachable
+    blocked = np.zeros((1, 3), dtype=bool)
+    blocked[0, 1] = True
+    cut = grid_map(blocked)
+    assert Colony(cut, 0, 2, "cost-to-go", 0.1, 1, 1.0).unreachable
+    assert not Colony(cut, 0, 2, "goal", 0.1, 1, 1.0).unreachable  # geometric: not known before walking
+
+
+def test_read_cells_reports_the_window_searchs_reads():
+    from dmeda_ctrl.planners.antwalk import Colony
+
+    grid = grid_map(np.zeros((5, 6), dtype=bool))
+    colony = Colony(grid, 0, grid.index((2, 2)), "local", 0.1, 1, 1.0, local_search="window")
+    assert not colony.read_cells()["local_search"].any()
+    _set_ant(colony, 0, [(0, 0), (1, 0), (1, 1), (2, 1), (2, 2)])
+    colony.improve(0)
+    reads = colony.read_cells()
+    assert reads["local_search"].dtype == bool and reads["local_search"].any()
+    assert np.array_equal(reads["local_search"], colony.ls.reads.astype(bool))
+    assert not reads["walk"].any() and not reads["heuristic"].any()
