@@ -137,11 +137,13 @@ def _two_routes(tau_a, tau_b, eta_a, eta_b):
     return colony, (s, mid, g), (s, top, g)
 
 
-@pytest.mark.parametrize("q0", [0.0, 0.6])
-def test_transition_rule_frequencies(q0):
-    """P(A) = q0·[A is the arg-max] + (1 − q0)·w_A/(w_A + w_B), w = τ^α η^β (4000 ants, 4.5 σ)."""
+@pytest.mark.parametrize(("q0", "scale"), [(0.0, 1.0), (0.6, 1.0), (0.0, 1e-200)])
+def test_transition_rule_frequencies(q0, scale):
+    """P(A) = q0·[A is the arg-max] + (1 − q0)·w_A/(w_A + w_B), w = τ^α η^β (4000 ants, 4.5 σ);
+    also with both η scaled by 1e-200 (w ~ 1e-400, below the smallest double: the roulette
+    must work relative to the largest weight)."""
     alpha, beta = 1.5, 2.0
-    colony, route_a, route_b = _two_routes(2.0, 1.0, 0.5, 1.0)
+    colony, route_a, route_b = _two_routes(2.0, 1.0, 0.5 * scale, 1.0 * scale)
     w_a, w_b = 2.0**alpha * 0.5**beta, 1.0
     p_a = (1 - q0) * w_a / (w_a + w_b)  # B has the larger weight: the arg-max is B
     best = colony.walk(4000, alpha, beta, q0, np.random.default_rng(7))
