@@ -199,6 +199,16 @@ def test_bounds_may_reach_every_documented_limit():
     assert DEMMACOOptions(bounds=box).bounds == box
 
 
+def test_bounds_are_stored_as_a_tuple_of_float_pairs():
+    """Bounds given as lists of ints are normalised to ``((float, float), ...)``, so the
+    frozen options stay hashable and compare equal to the same box given as floats."""
+    o = DEMMACOOptions(bounds=[[1, 2], [0, 5], [0.1, 0.4], [0, 0.5]])
+    assert o.bounds == ((1.0, 2.0), (0.0, 5.0), (0.1, 0.4), (0.0, 0.5))
+    assert type(o.bounds) is tuple and all(type(b) is tuple for b in o.bounds)
+    assert all(type(v) is float for b in o.bounds for v in b)
+    assert hash(o) == hash(DEMMACOOptions(bounds=((1.0, 2.0), (0.0, 5.0), (0.1, 0.4), (0.0, 0.5))))
+
+
 def test_the_inner_mmas_settings_default_as_in_mmas():
     """The docstring: q, tau_ratio, deposit, heuristic, epsilon, local_search and the ls_*
     settings are "as in MMASOptions" — the same defaults, so DE-MMACO and MMAS compare with
