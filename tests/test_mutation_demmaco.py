@@ -270,3 +270,20 @@ def test_an_unreachable_goal_known_to_the_oracle_spends_no_walk(monkeypatch):
     res = _algo(population=4, n_ants=2, heuristic="cost-to-go").solve(problem, seed=0)
     assert res.found is False and res.iterations == 0 and res.history == []
     assert len(colonies) == 1 and colonies[0].unreachable and colonies[0].walks == 0
+
+
+def test_a_two_generation_schedule_ends_at_its_last_value(monkeypatch):
+    """G = 2: the fractions are 0 then 1 (F_max then F_min), not 0 then 1/2."""
+    fracs = []
+    real = demmaco.DEMMACOPlanner._generation
+
+    def generation(self, colony, pop, fit, frac, rng):
+        fracs.append(frac)
+        return real(self, colony, pop, fit, frac, rng)
+
+    monkeypatch.setattr(demmaco.DEMMACOPlanner, "_generation", generation)
+    term = {"max_iterations": 2, "stagnation": None}
+    _algo(population=4, n_ants=2, episode_iterations=1, local_search="none", termination=term).solve(
+        _problem(), seed=0
+    )
+    assert fracs == [0.0, 1.0]
