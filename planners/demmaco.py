@@ -11,10 +11,13 @@ target i, DE/rand/1/bin builds
     u_j = v_j if U_j < CR_g or j = j_rand else θ_i,j
 
 evaluates u by an episode and keeps it if it is not worse (greedy selection).  The factors
-adapt linearly with the generation g of G = ``termination.max_iterations`` (Fig. 3 of the
-paper: explore first, exploit late): F_g = F_max − (F_max − F_min) g/G,
-CR_g = CR_min + (CR_max − CR_min) g/G.  All random numbers come from the run's Generator,
-so a seed fixes the result.
+adapt linearly with the generation g = 1 … G (G = ``termination.max_iterations``, else the
+generations the walk budget allows after the initial population, else 20; Fig. 3 of the
+paper: explore first, exploit late): with s = (g − 1)/(G − 1) (s = 1 for a partial last
+generation), F_g = F_max − (F_max − F_min) s and
+CR_g = CR_min + (CR_max − CR_min) s, so the first generation runs at F_max, CR_min and the
+last at F_min, CR_max.  All random numbers come from the run's Generator, so a seed fixes
+the result.
 
 Information and budget: the default heuristic is ``detour`` (the goal's position only) with
 the bounded-window local search of :mod:`~dmeda_ctrl.planners.localsearch` on the best
