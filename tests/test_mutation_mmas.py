@@ -145,13 +145,15 @@ def _random_problem(seed: int, n: int, density: float) -> PlanningProblem:
     return PlanningProblem(grid_map(blocked), (0, 0), (n - 1, n - 1))
 
 
-def test_iteration_improves_exactly_its_ls_ants_best_walks():
-    """One iteration with the window search and ``ls_ants = 2`` against a twin colony that
-    only walks (same seed, so the same walks): the two shortest walks may only get shorter,
-    never below the A* optimum, the other four keep their lengths, the result is the minimum
-    after the search, and on these maps the search does shorten some walk (weak heuristic,
-    no greed: detours of 55-95 against optima near 30)."""
-    o = MMASOptions(n_ants=6, ls_ants=2, q0=0.0, beta=0.5, local_search="window")
+@pytest.mark.parametrize("ls_ants, change", [(1, {}), (2, {"ls_ants": 2})])
+def test_iteration_improves_exactly_its_ls_ants_best_walks(ls_ants, change):
+    """One iteration with the window search against a twin colony that only walks (same
+    seed, so the same walks): the ``ls_ants`` shortest walks (by default only the
+    iteration's best one) may only get shorter, never below the A* optimum, the other walks
+    keep their lengths, the result is the minimum after the search, and on these maps the
+    search does shorten the walks it improves (weak heuristic, no greed: detours of 55-95
+    against optima near 30)."""
+    o = MMASOptions(n_ants=6, q0=0.0, beta=0.5, local_search="window", **change)
     params = (o.alpha, o.beta, o.rho, o.q0)
     shortened = 0
     for seed in (1, 2, 3):
@@ -164,12 +166,12 @@ def test_iteration_improves_exactly_its_ls_ants_best_walks():
         assert twin.walk(6, o.alpha, o.beta, o.q0, np.random.default_rng(seed)) >= 0
         raw = twin.lengths[:6].copy()
         after = colony.lengths[:6]
-        best2 = np.argsort(raw, kind="stable")[:2]
-        rest = np.setdiff1d(np.arange(6), best2)
+        best = np.argsort(raw, kind="stable")[:ls_ants]
+        rest = np.setdiff1d(np.arange(6), best)
         np.testing.assert_array_equal(after[rest], raw[rest])
-        assert np.all(after[best2] <= raw[best2] + 1e-12)
+        assert np.all(after[best] <= raw[best] + 1e-12)
         assert np.all(after >= optimum - 1e-9)
         assert got == float(after.min()) <= float(raw.min()) + 1e-12
         assert colony.best_length == pytest.approx(got, abs=1e-12)
-        shortened += int(np.sum(after[best2] < raw[best2] - 1e-9))
+        shortened += int(np.sum(after[best] < raw[best] - 1e-9))
     assert shortened > 0
