@@ -288,6 +288,8 @@ class MMASPlanner(Planner):
         history: list[float] = []
         walks: list[int] = []
         since, since_reinit, it = 0, 0, 0
+        anchor = math.inf  # best length at the last improvement the stagnation rule counts
+        tol = max(term.stagnation_tol, 1e-12)
         params = (o.alpha, o.beta, o.rho, o.q0)
         while True:
             it += 1
@@ -300,7 +302,10 @@ class MMASPlanner(Planner):
             history.append(colony.best_length)
             walks.append(colony.walks)
             improved = colony.best_length < before - 1e-12
-            since = 0 if improved else since + 1
+            if anchor - colony.best_length > tol:  # Termination: improvement by more than stagnation_tol
+                anchor, since = colony.best_length, 0
+            else:
+                since += 1
             since_reinit = 0 if improved else since_reinit + 1
             if since_reinit >= o.reinit_after:
                 colony.tau.fill(o.q / (o.rho * colony.best_length))

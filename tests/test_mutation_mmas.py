@@ -175,3 +175,42 @@ def test_iteration_improves_exactly_its_ls_ants_best_walks(ls_ants, change):
         assert colony.best_length == pytest.approx(got, abs=1e-12)
         shortened += int(np.sum(after[best] < raw[best] - 1e-9))
     assert shortened > 0
+
+
+# --------------------------------------------------------------------------- stagnation_tol
+def _stop_with_tol(history: list[float], stagnation: int, tol: float, max_iterations: int) -> int:
+    """Iterations a run must last: the first with *stagnation* consecutive iterations in which
+    the best length has not improved by more than *tol* on the best at the last counted
+    improvement (the :class:`~dmeda_ctrl.termination.Termination` rule), else the cap."""
+    anchor, since = history[0], 0
+    for it in range(1, len(history)):
+        if anchor - history[it] > max(tol, 1e-12):
+            anchor, since = history[it], 0
+        else:
+            since += 1
+        if since >= stagnation:
+            return it + 1
+    return max_iterations
+
+
+def test_stagnation_counts_only_improvements_larger_than_stagnation_tol():
+    """``Termination.stagnation_tol`` = 1 cell: sub-cell improvements (a diagonal shortcut
+    saves 2 − √2 ≈ 0.59) no longer reset the stagnation counter, so the run's length is
+    the one recounted from its history with that threshold, and in some of these runs it
+    stops earlier than the recount without a threshold (the case that tells them apart)."""
+    earlier = 0
+    for seed in (0, 1, 2, 3):
+        rng = np.random.default_rng(seed)
+        blocked = rng.random((18, 18)) < 0.25
+        blocked[0, 0] = blocked[17, 17] = False
+        problem = PlanningProblem(grid_map(blocked), (0, 0), (17, 17))
+        term = {"max_iterations": 60, "stagnation": 3, "stagnation_tol": 1.0}
+        o = {"n_ants": 3, "local_search": "none", "q0": 0.2, "beta": 1.0}
+        res = planner("mmas", termination=term, **o).solve(problem, seed=seed)
+        assert res.found
+        h = res.history
+        assert len(h) == res.iterations == _stop_with_tol(h, 3, 1.0, 60), seed
+        free = planner("mmas", termination={**term, "stagnation_tol": 0.0}, **o).solve(problem, seed=seed)
+        assert free.history[: len(h)] == h  # same walks: the threshold only moves the stop
+        earlier += len(h) < len(free.history)
+    assert earlier > 0
