@@ -16,7 +16,7 @@ from typing import Any
 from .errors import ConfigError
 from .options import from_mapping, require_finite, require_int, require_nonnegative
 
-__all__ = ["Termination", "termination"]
+__all__ = ["Termination", "termination", "Stagnation"]
 
 
 @dataclass(frozen=True)
@@ -151,3 +151,44 @@ def termination(max_evaluations: int | None = None, **kwargs: Any) -> Terminatio
     Termination
     """
     return from_mapping(Termination, kwargs, where="termination", max_evaluations=max_evaluations)
+
+
+class Stagnation:
+    """The count :attr:`Termination.stagnation` is checked against: iterations since the best
+    value last improved by more than *tol* on the best value of that improvement (so a run of
+    small gains, each within *tol*, does not reset it).
+
+    Parameters
+    ----------
+    tol : float
+        Improvement threshold (``Termination.stagnation_tol``; planners pass at least 1e-12,
+        below which a path length changes only by rounding).
+    best : float
+        Best value before the first iteration (``inf``: none yet).
+    """
+
+    __slots__ = ("tol", "anchor", "count")
+
+    def __init__(self, tol: float = 0.0, best: float = math.inf) -> None:
+        self.tol = float(tol)
+        self.anchor = float(best)
+        self.count = 0
+
+    def update(self, best: float) -> int:
+        """Close an iteration whose best-so-far value is *best*.
+
+        Parameters
+        ----------
+        best : float
+            Best value after the iteration.
+
+        Returns
+        -------
+        int
+            Iterations since the last improvement larger than ``tol`` (0: this one).
+        """
+        if self.anchor - best > self.tol:
+            self.anchor, self.count = float(best), 0
+        else:
+            self.count += 1
+        return self.count

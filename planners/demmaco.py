@@ -37,6 +37,7 @@ import numpy as np
 
 from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.options import require_in_range, require_int, require_positive
+from dmeda_ctrl.termination import Stagnation
 
 from .antwalk import Colony
 from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic
@@ -198,15 +199,15 @@ class DEMMACOPlanner(Planner):
         walks: list[int] = [colony.walks]
         generations = self._generations()
         since, gen = 0, 0
+        stagnation = Stagnation(max(term.stagnation_tol, 1e-12), colony.best_length)
         while not term.done(gen, since, time.perf_counter() - t0, colony.walks, colony.best_length):
             gen += 1
-            before = colony.best_length
             frac = min((gen - 1) / max(generations - 1, 1), 1.0)  # a partial last generation stays at 1
             if not self._generation(colony, pop, fit, frac, rng):
                 return RawPlan(empty, iterations=gen, history=history, pheromone=colony.tau)
             history.append(colony.best_length)
             walks.append(colony.walks)
-            since = 0 if colony.best_length < before - 1e-12 else since + 1
+            since = stagnation.update(colony.best_length)
         best = int(np.argmin(fit))
         info: dict[str, Any] = colony_info(colony, walks)
         info["best_parameters"] = dict(zip(PARAMETER_NAMES, (float(v) for v in pop[best])))

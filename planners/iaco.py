@@ -30,6 +30,7 @@ from dmeda_ctrl.options import (
     require_nonnegative,
     require_positive,
 )
+from dmeda_ctrl.termination import Stagnation
 
 from .antwalk import Colony, deposit_many
 from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic
@@ -134,6 +135,7 @@ class IACOPlanner(Planner):
         walks: list[int] = []
         rhos: list[float] = []
         since, since_reset, it = 0, 0, 0
+        stagnation = Stagnation(max(term.stagnation_tol, 1e-12), colony.best_length)
         while True:
             it += 1
             before = colony.best_length
@@ -148,7 +150,7 @@ class IACOPlanner(Planner):
             walks.append(colony.walks)
             rhos.append(rho)
             improved = colony.best_length < before - 1e-12
-            since = 0 if improved else since + 1
+            since = stagnation.update(colony.best_length)
             since_reset = 0 if improved else since_reset + 1
             if since_reset >= o.stagnation_reset:
                 rho, since_reset = o.rho_max, 0

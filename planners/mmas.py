@@ -34,6 +34,7 @@ from dmeda_ctrl.options import (
     require_nonnegative,
     require_positive,
 )
+from dmeda_ctrl.termination import Stagnation
 
 from .antwalk import Colony
 from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic, check_local_search
@@ -288,8 +289,7 @@ class MMASPlanner(Planner):
         history: list[float] = []
         walks: list[int] = []
         since, since_reinit, it = 0, 0, 0
-        anchor = math.inf  # best length at the last improvement the stagnation rule counts
-        tol = max(term.stagnation_tol, 1e-12)
+        stagnation = Stagnation(max(term.stagnation_tol, 1e-12))
         params = (o.alpha, o.beta, o.rho, o.q0)
         while True:
             it += 1
@@ -302,10 +302,7 @@ class MMASPlanner(Planner):
             history.append(colony.best_length)
             walks.append(colony.walks)
             improved = colony.best_length < before - 1e-12
-            if anchor - colony.best_length > tol:  # Termination: improvement by more than stagnation_tol
-                anchor, since = colony.best_length, 0
-            else:
-                since += 1
+            since = stagnation.update(colony.best_length)
             since_reinit = 0 if improved else since_reinit + 1
             if since_reinit >= o.reinit_after:
                 colony.tau.fill(o.q / (o.rho * colony.best_length))

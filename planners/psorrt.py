@@ -36,6 +36,7 @@ from dmeda_ctrl.options import (
     require_nonnegative,
     require_positive,
 )
+from dmeda_ctrl.termination import Stagnation
 
 from ._numba import njit
 from .base import Planner, PlanningProblem, RawPlan, Termination
@@ -285,9 +286,9 @@ class PSORRTPlanner(Planner):
         history: list[float] = []
         walks: list[int] = []
         since, it, runs = 0, 0, 0
+        stagnation = Stagnation(max(term.stagnation_tol, 1e-12))
         while True:
             it += 1
-            before = best_len
             n = o.particles if term.max_evaluations is None else min(o.particles, term.max_evaluations - runs)
             paths, lengths = self._paths(problem, x, n, rng, bufs)
             runs += n
@@ -298,7 +299,7 @@ class PSORRTPlanner(Planner):
                     best_len, best_path, gbest = float(lengths[i]), paths[i], x[i].copy()
             history.append(best_len)
             walks.append(runs)
-            since = 0 if best_len < before - 1e-12 else since + 1
+            since = stagnation.update(best_len)
             if term.done(it, since, time.perf_counter() - t0, runs, best_len):
                 break
             r1, r2 = rng.random((o.particles, 2)), rng.random((o.particles, 2))
