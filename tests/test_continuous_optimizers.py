@@ -95,6 +95,10 @@ def test_termination_criteria():
     assert r.f_best <= 1e-3 and r.stop_reason == "target" and r.evaluations < 10**6
     r = optimizer("random-search").minimize(prob, Termination(max_evaluations=10**6, stagnation=5), seed=0)
     assert r.stop_reason == "stagnation"
+    # stagnation_tol larger than any possible gain: only the first iteration counts as one
+    huge = Termination(max_evaluations=10**6, stagnation=5, stagnation_tol=1e9)
+    r = optimizer("pso").minimize(prob, huge, seed=0)
+    assert r.stop_reason == "stagnation" and r.iterations == 6
 
 
 def test_noisy_result_reports_noise_free_value():

@@ -28,7 +28,7 @@ from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import from_mapping, replace, require_int
 from dmeda_ctrl.registry import Registry
 from dmeda_ctrl.rng import make_rng as as_generator
-from dmeda_ctrl.termination import Termination, termination
+from dmeda_ctrl.termination import Stagnation, Termination, termination
 
 from .problems import Problem, custom_problem
 
@@ -145,7 +145,7 @@ class Run:
         self.best_f = math.inf
         self.best_x = np.full(problem.dim, np.nan)
         self._history: list[tuple[int, int, float]] = []
-        self._last_improvement_f = math.inf
+        self._stagnation = Stagnation(term.stagnation_tol)
         self._stagnant = 0
         self.stop_reason = ""
         self._tol = 1e-9 * (problem.upper - problem.lower)
@@ -219,11 +219,7 @@ class Run:
         """Close an iteration: record the best-so-far value and update stagnation."""
         self.iterations += 1
         self._history.append((self.iterations, self.evaluations, self.best_f))
-        if self._last_improvement_f - self.best_f > self.termination.stagnation_tol:
-            self._last_improvement_f = self.best_f
-            self._stagnant = 0
-        else:
-            self._stagnant += 1
+        self._stagnant = self._stagnation.update(self.best_f)
 
     def done(self) -> bool:
         """True once a termination criterion holds (sets :attr:`stop_reason`).
