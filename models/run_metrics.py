@@ -165,6 +165,19 @@ class MetricsAccumulator:
         """
         if t.size == 0:
             return
+        with np.errstate(over="ignore", invalid="ignore"):  # non-finite samples: NaN metrics, no warning
+            self._add(t, states, refs, errors, z2, xt, commands)
+
+    def _add(
+        self,
+        t: np.ndarray,
+        states: np.ndarray,
+        refs: np.ndarray,
+        errors: np.ndarray,
+        z2: np.ndarray | None,
+        xt: np.ndarray | None,
+        commands: np.ndarray | None,
+    ) -> None:
         s, n = self._s, t.size
         # every signal as one contiguous row: each reduction is one pass over a block of rows
         d = np.empty((10 if z2 is not None and xt is not None else 8, n))
