@@ -24,7 +24,7 @@ from dmeda_ctrl.errors import ConfigError, MapError
 from dmeda_ctrl.options import check_unknown, from_mapping
 from dmeda_ctrl.registry import Registry
 from dmeda_ctrl.rng import make_rng
-from dmeda_ctrl.termination import Termination
+from dmeda_ctrl.termination import Stagnation, Termination
 
 from .grid import GridMap
 
@@ -44,6 +44,8 @@ __all__ = [
     "canonical_heuristic",
     "heuristic_label",
     "make_rng",
+    "LENGTH_TOL",
+    "stagnation_counter",
 ]
 
 #: η choices of the ant planners.  From the goal's position alone (h = octile distance to
@@ -327,6 +329,29 @@ class Planner:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.options!r}, {self.termination!r})"
+
+
+#: Path-length changes below this are rounding (lengths are sums of 1, √2 and √3 times the
+#: cell size): the least gain that counts as an improvement.
+LENGTH_TOL = 1e-12
+
+
+def stagnation_counter(term: Termination, best: float = math.inf) -> Stagnation:
+    """The stagnation count of a planner run: gains larger than ``term.stagnation_tol``,
+    and at least :data:`LENGTH_TOL`, count as improvements.
+
+    Parameters
+    ----------
+    term : Termination
+        The run's termination.
+    best : float
+        Best length before the first iteration (``inf``: none yet).
+
+    Returns
+    -------
+    Stagnation
+    """
+    return Stagnation(max(term.stagnation_tol, LENGTH_TOL), best)
 
 
 def planner_class(name: str) -> type[Planner]:

@@ -37,10 +37,9 @@ import numpy as np
 
 from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.options import require_in_range, require_int, require_positive
-from dmeda_ctrl.termination import Stagnation
 
 from .antwalk import Colony
-from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic
+from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic, stagnation_counter
 from .mmas import check_window, colony_info, mmas_episode, new_colony
 
 __all__ = ["DEMMACOOptions", "DEMMACOPlanner", "PARAMETER_NAMES"]
@@ -199,7 +198,7 @@ class DEMMACOPlanner(Planner):
         walks: list[int] = [colony.walks]
         generations = self._generations()
         since, gen = 0, 0
-        stagnation = Stagnation(max(term.stagnation_tol, 1e-12), colony.best_length)
+        stagnation = stagnation_counter(term, colony.best_length)
         while not term.done(gen, since, time.perf_counter() - t0, colony.walks, colony.best_length):
             gen += 1
             frac = min((gen - 1) / max(generations - 1, 1), 1.0)  # a partial last generation stays at 1

@@ -30,10 +30,9 @@ from dmeda_ctrl.options import (
     require_nonnegative,
     require_positive,
 )
-from dmeda_ctrl.termination import Stagnation
 
 from .antwalk import Colony, deposit_many
-from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic
+from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic, stagnation_counter
 from .grid import octile_distance
 from .mmas import check_window, colony_info
 
@@ -135,7 +134,7 @@ class IACOPlanner(Planner):
         walks: list[int] = []
         rhos: list[float] = []
         since, since_reset, it = 0, 0, 0
-        stagnation = Stagnation(max(term.stagnation_tol, 1e-12), colony.best_length)
+        stagnation = stagnation_counter(term, colony.best_length)
         while True:
             it += 1
             before = colony.best_length

@@ -34,10 +34,17 @@ from dmeda_ctrl.options import (
     require_nonnegative,
     require_positive,
 )
-from dmeda_ctrl.termination import Stagnation
 
 from .antwalk import Colony
-from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic, check_local_search
+from .base import (
+    Planner,
+    PlanningProblem,
+    RawPlan,
+    Termination,
+    check_heuristic,
+    check_local_search,
+    stagnation_counter,
+)
 from .grid import octile_distance
 
 __all__ = ["MMASOptions", "MMASPlanner", "mmas_iteration", "mmas_episode", "new_colony", "check_window"]
@@ -289,7 +296,7 @@ class MMASPlanner(Planner):
         history: list[float] = []
         walks: list[int] = []
         since, since_reinit, it = 0, 0, 0
-        stagnation = Stagnation(max(term.stagnation_tol, 1e-12))
+        stagnation = stagnation_counter(term)
         params = (o.alpha, o.beta, o.rho, o.q0)
         while True:
             it += 1

@@ -36,10 +36,9 @@ from dmeda_ctrl.options import (
     require_nonnegative,
     require_positive,
 )
-from dmeda_ctrl.termination import Stagnation
 
 from ._numba import njit
-from .base import Planner, PlanningProblem, RawPlan, Termination
+from .base import Planner, PlanningProblem, RawPlan, Termination, stagnation_counter
 from .localsearch import LocalSearch
 from .mmas import check_window
 from .postprocess import (
@@ -286,7 +285,7 @@ class PSORRTPlanner(Planner):
         history: list[float] = []
         walks: list[int] = []
         since, it, runs = 0, 0, 0
-        stagnation = Stagnation(max(term.stagnation_tol, 1e-12))
+        stagnation = stagnation_counter(term)
         while True:
             it += 1
             n = o.particles if term.max_evaluations is None else min(o.particles, term.max_evaluations - runs)
