@@ -7,7 +7,9 @@
   (the ``e`` output of :attr:`~.closed_loop.ClosedLoop.outputs`, recorded per step by the
   simulator), so no trigonometry is repeated in NumPy, and
 * incrementally: samples arrive in consecutive chunks (maxima, sums of squares and counts
-  are carried), so a batch of many runs never holds every sample of a run.
+  are carried), so a batch of many runs never holds every sample of a run, and
+* in one compiled pass over each chunk (:mod:`.chunk_sums`; NumPy where there is no C
+  compiler), while the chunk is still in the cache.
 
 Results equal :func:`~.metrics.tracking_metrics` on the whole series up to rounding
 (summation order; tested to 1e-12).  Non-finite samples propagate to NaN metrics.
@@ -16,29 +18,16 @@ Results equal :func:`~.metrics.tracking_metrics` on the whole series up to round
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import numpy as np
 
 from dmeda_ctrl.errors import AnalysisError
 
+from .chunk_sums import SUMS, native_sums, numpy_sums, sums_kernel
 from .metrics import TrackingMetrics
 
 __all__ = ["MetricsAccumulator"]
-
-
-def _peak(values: np.ndarray) -> float:
-    """max |values| without a temporary array (NaN propagates)."""
-    return float(max(values.max(), -values.min())) if values.size else -math.inf
-
-
-def _row_peaks(block: np.ndarray) -> list[float]:
-    """max |x| of each row of *block* (NaN propagates)."""
-    return np.maximum(block.max(axis=1), -block.min(axis=1)).tolist()  # type: ignore[no-any-return]
-
-
-def _squares(values: np.ndarray) -> float:
-    return float(np.einsum("i,i->", values, values))
 
 
 class _Stat:
@@ -89,6 +78,10 @@ class MetricsAccumulator:
         Windows of the steady-state and estimation metrics [s].
     lateral_tolerance : float
         Minimum |e_y(t0)| [m] for an overshoot to be defined.
+    native : bool, optional
+        Reduce each chunk with the compiled kernel of :mod:`.chunk_sums` (True: required,
+        :class:`~dmeda_ctrl.errors.AnalysisError` if it cannot be built), with NumPy (False),
+        or with the kernel when it can be built (None, the default).
     """
 
     def __init__(
@@ -99,6 +92,7 @@ class MetricsAccumulator:
         edge_window: float = 2.0,
         startup_window: float = 2.0,
         lateral_tolerance: float = 1e-6,
+        native: bool | None = None,
     ) -> None:
         if edge_window < 0 or startup_window < 0 or settle_time < 0:
             raise AnalysisError("settle_time, edge_window and startup_window must be >= 0")
@@ -108,6 +102,7 @@ class MetricsAccumulator:
         self.edge_window = float(edge_window)
         self.startup_window = float(startup_window)
         self.lateral_tolerance = float(lateral_tolerance)
+        self.native = native
         names = ("ep", "ep_ss", "ey", "ey_ss", "ex", "eth", "dv", "dw", "est", "est_w", "cv", "cw")
         self._s = {n: _Stat() for n in names}
         self._final = math.nan
@@ -178,64 +173,52 @@ class MetricsAccumulator:
         xt: np.ndarray | None,
         commands: np.ndarray | None,
     ) -> None:
-        s, n = self._s, t.size
-        # every signal as one contiguous row: each reduction is one pass over a block of rows
-        d = np.empty((10 if z2 is not None and xt is not None else 8, n))
-        d[0:3] = errors[:, :3].T  # e_x, e_y, e_θ
-        np.multiply(d[0], d[0], out=d[3])
-        d[3] += d[1] * d[1]
-        np.sqrt(d[3], out=d[3])  # e_p
-        np.subtract(states[:, 3], refs[:, 3], out=d[4])
-        np.subtract(states[:, 4], refs[:, 4], out=d[5])
-        if commands is not None:
-            np.subtract(commands[:, 0], states[:, 3], out=d[6])
-            np.subtract(commands[:, 1], states[:, 4], out=d[7])
+        n = t.size
+        k_ss = _steady_start(t, self.t0, self.settle_time)
+        estimation = z2 is not None and xt is not None
+        kept = self._kept(t) if estimation else []
+        kernel = self._kernel()
+        if kernel is not None:
+            o = native_sums(kernel, t, self.t0, states, refs, errors, commands, z2, xt, k_ss, kept)
         else:
-            d[6:8] = 0.0
-        peaks = _row_peaks(d[0:4])  # e_x, e_y, e_θ, e_p
-        sq = np.einsum("ij,ij->i", d[1:8], d[1:8])  # e_y, e_θ, e_p, dv, dw, cv, cw
-        s["ex"].merge(peaks[0], 0.0, n)
-        s["ey"].merge(peaks[1], sq[0], n)
-        s["eth"].merge(peaks[2], sq[1], n)
-        s["ep"].merge(peaks[3], sq[2], n)
-        s["dv"].merge(0.0, sq[3], n)
-        s["dw"].merge(0.0, sq[4], n)
-        k = _steady_start(t, self.t0, self.settle_time)
-        if k < n:
-            ep_ss, ey_ss = d[3, k:], d[1, k:]
-            s["ep_ss"].merge(_peak(ep_ss), _squares(ep_ss), n - k)
-            s["ey_ss"].merge(_peak(ey_ss), 0.0, n - k)
-        ep, ey = d[3], d[1]
-        self._final = float(ep[-1])
+            o = numpy_sums(t, self.t0, states, refs, errors, commands, z2, xt, k_ss, kept)
+        v = dict(zip(SUMS, o.tolist()))
+        s = self._s
+        s["ex"].merge(v["peak_ex"], 0.0, n)
+        s["ey"].merge(v["peak_ey"], v["sq_ey"], n)
+        s["eth"].merge(v["peak_eth"], v["sq_eth"], n)
+        s["ep"].merge(v["peak_ep"], v["sq_ep"], n)
+        s["dv"].merge(0.0, v["sq_dv"], n)
+        s["dw"].merge(0.0, v["sq_dw"], n)
+        s["ep_ss"].merge(v["peak_ep_ss"], v["sq_ep_ss"], n - k_ss)
+        s["ey_ss"].merge(v["peak_ey_ss"], 0.0, n - k_ss)
+        self._final = v["ep_last"]
         if self._e0 is None:
-            self._e0 = float(ey[0])
+            self._e0 = v["ey_first"]
         if abs(self._e0) > self.lateral_tolerance:
-            swing = float(ey.max() if self._e0 < 0 else -ey.min())
+            swing = v["max_ey"] if self._e0 < 0 else v["max_neg_ey"]
             self._swing = math.nan if math.isnan(swing) else max(self._swing, swing)
-        self._add_itae(t, ep)
-        if z2 is not None and xt is not None:
-            self._estimation = True
-            np.subtract(z2[:, 0], xt[:, 0], out=d[8])
-            np.subtract(z2[:, 1], xt[:, 1], out=d[9])
-            for part in self._kept(t):
-                block = d[8:10, part]
-                peak = _row_peaks(block)
-                s["est"].merge(peak[0], _squares(block[0]), block.shape[1])
-                s["est_w"].merge(peak[1], 0.0, block.shape[1])
-        if commands is not None:
-            self._commands = True
-            s["cv"].merge(0.0, sq[5], n)
-            s["cw"].merge(0.0, sq[6], n)
-
-    def _add_itae(self, t: np.ndarray, ep: np.ndarray) -> None:
-        g = (t - self.t0) * ep
         if self._last is not None:  # the trapezoid between the previous chunk and this one
             t_prev, g_prev = self._last
-            self._itae += float(0.5 * (t[0] - t_prev) * (g[0] + g_prev))
-        if t.size > 1:
-            dt = np.diff(t)
-            self._itae += 0.5 * float(np.einsum("i,i->", dt, g[1:]) + np.einsum("i,i->", dt, g[:-1]))
-        self._last = (float(t[-1]), float(g[-1]))
+            self._itae += float(0.5 * (t[0] - t_prev) * (v["g_first"] + g_prev))
+        self._itae += v["itae"]
+        self._last = (float(t[-1]), v["g_last"])
+        if estimation:
+            self._estimation = True
+            s["est"].merge(v["peak_est"], v["sq_est"], int(v["n_est"]))
+            s["est_w"].merge(v["peak_est_w"], 0.0, int(v["n_est"]))
+        if commands is not None:
+            self._commands = True
+            s["cv"].merge(0.0, v["sq_cv"], n)
+            s["cw"].merge(0.0, v["sq_cw"], n)
+
+    def _kernel(self) -> Callable[..., int] | None:
+        if self.native is False:
+            return None
+        kernel = sums_kernel()
+        if kernel is None and self.native:
+            raise AnalysisError("native=True: the chunk-sums kernel cannot be compiled or loaded here")
+        return kernel
 
     def result(self) -> TrackingMetrics:
         """The metrics of every sample added so far.
