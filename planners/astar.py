@@ -272,7 +272,13 @@ from .base import Planner, PlanningProblem, RawPlan, Termination  # noqa: E402
 
 @dataclass(frozen=True)
 class AStarOptions:
-    """Options of :class:`AStarPlanner` (``heuristic`` is fixed to the octile distance)."""
+    """Options of :class:`AStarPlanner`.
+
+    Attributes
+    ----------
+    heuristic : str, default "octile"
+        ``"octile"`` (A*) or ``"none"`` (Dijkstra).
+    """
 
     heuristic: str = "octile"
 
@@ -282,7 +288,10 @@ class AStarOptions:
 
 
 class AStarPlanner(Planner):
-    """A* with the octile heuristic: the optimum every other planner is compared with."""
+    """A* with the octile heuristic: the optimum every other planner is compared with.
+
+    Default termination: ``Termination(max_iterations=1, stagnation=None)`` (one search).
+    """
 
     name = "astar"
     Options = AStarOptions

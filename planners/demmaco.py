@@ -52,21 +52,47 @@ PARAMETER_NAMES = ("alpha", "beta", "rho", "q0")
 class DEMMACOOptions:
     """Options of :class:`DEMMACOPlanner`.
 
+    Every default is stated here, and ``tests/test_planners_documented_defaults.py`` holds
+    the code to it.
+
     Attributes
     ----------
-    population : int
+    population : int, default 6
         NP, number of parameter vectors (>= 4 for DE/rand/1).
-    n_ants, episode_iterations : int
-        Size of the MMAS episode that evaluates one vector.
-    bounds : tuple of (low, high)
+    n_ants : int, default 6
+        Ants per iteration of the MMAS episode that evaluates one vector.
+    episode_iterations : int, default 2
+        Iterations of that episode.
+    bounds : tuple of (low, high), default ((0.5, 3.0), (1.0, 6.0), (0.05, 0.5), (0.0, 0.9))
         Box of (α, β, ρ, q0).
-    f_max, f_min : float
-        Mutation factor at the first and last generation.
-    cr_min, cr_max : float
-        Crossover probability at the first and last generation.
-    q, tau_ratio, deposit, heuristic, epsilon, local_search, ls_window, ls_radius, ls_passes, ls_ants
-        As in :class:`~dmeda_ctrl.planners.mmas.MMASOptions` (default heuristic ``detour``,
-        local search ``window``).
+    f_max : float, default 0.9
+        Mutation factor F at the first generation.
+    f_min : float, default 0.4
+        Mutation factor F at the last generation.
+    cr_min : float, default 0.3
+        Crossover probability CR at the first generation.
+    cr_max : float, default 0.9
+        Crossover probability CR at the last generation.
+    q : float, default 1.0
+        Deposit constant Q (as in :class:`~dmeda_ctrl.planners.mmas.MMASOptions`).
+    tau_ratio : float, default 50.0
+        a in τ_min = τ_max / a (> 1).
+    deposit : str, default "iteration"
+        ``"iteration"`` or ``"global"``.
+    heuristic : str, default "detour"
+        As in :class:`~dmeda_ctrl.planners.mmas.MMASOptions`.
+    epsilon : float, default 0.5
+        ε of the ``detour`` and oracle heuristics.
+    local_search : str, default "window"
+        ``window``, ``shortcut`` or ``none``.
+    ls_window : int, default 40
+        Window W of the window search (path cells, >= 2).
+    ls_radius : int, default 6
+        Corridor radius r of the window search (0..8 cells).
+    ls_passes : int, default 2
+        Passes of the window search.
+    ls_ants : int, default 1
+        Best ants of each iteration that the local search improves.
     """
 
     population: int = 6
@@ -121,7 +147,11 @@ class DEMMACOOptions:
 
 
 class DEMMACOPlanner(Planner):
-    """DE-MMACO (the paper's planner): DE-tuned MMAS episodes on a shared pheromone."""
+    """DE-MMACO (the paper's planner): DE-tuned MMAS episodes on a shared pheromone.
+
+    Default termination: ``Termination(max_evaluations=400, stagnation=6)`` (400 ant walks,
+    or 6 generations without a shorter path).
+    """
 
     name = "de-mmaco"
     Options = DEMMACOOptions

@@ -41,8 +41,50 @@ __all__ = ["IACOOptions", "IACOPlanner"]
 
 @dataclass(frozen=True)
 class IACOOptions:
-    """Options of :class:`IACOPlanner` (see the module docstring; local-search fields as in
-    :class:`~dmeda_ctrl.planners.mmas.MMASOptions`)."""
+    """Options of :class:`IACOPlanner` (the rules are in the module docstring).
+
+    Every default is stated here, and ``tests/test_planners_documented_defaults.py`` holds
+    the code to it.
+
+    Attributes
+    ----------
+    n_ants : int, default 10
+        Ants per iteration.
+    alpha : float, default 1.0
+        Exponent of the pheromone.
+    beta : float, default 4.0
+        Exponent of the heuristic.
+    q0 : float, default 0.2
+        Probability of the greedy (arg-max) choice, in [0, 1).
+    q : float, default 1.0
+        Deposit constant Q.
+    elite : float, default 2.0
+        Weight of the elitist deposit on the global-best path.
+    rho_max : float, default 0.5
+        Evaporation rate at the start and after a reset.
+    rho_min : float, default 0.1
+        Floor of the decaying evaporation rate.
+    rho_decay : float, default 0.9
+        Factor of ρ per improving iteration.
+    stagnation_reset : int, default 6
+        Iterations without improvement before ρ jumps back to ``rho_max``.
+    tau_floor : float, default 0.001
+        Pheromone floor, as a fraction of τ0.
+    heuristic : str, default "detour"
+        As in :class:`~dmeda_ctrl.planners.mmas.MMASOptions`.
+    epsilon : float, default 0.5
+        ε of the ``detour`` and oracle heuristics.
+    local_search : str, default "window"
+        ``window``, ``shortcut`` or ``none``.
+    ls_window : int, default 40
+        Window W of the window search (path cells, >= 2).
+    ls_radius : int, default 6
+        Corridor radius r of the window search (0..8 cells).
+    ls_passes : int, default 2
+        Passes of the window search.
+    ls_ants : int, default 1
+        Best ants of each iteration that the local search improves.
+    """
 
     n_ants: int = 10
     alpha: float = 1.0
@@ -81,7 +123,11 @@ class IACOOptions:
 
 
 class IACOPlanner(Planner):
-    """IACO baseline (Ant System + elitism + adaptive evaporation)."""
+    """IACO baseline (Ant System + elitism + adaptive evaporation).
+
+    Default termination: ``Termination(max_evaluations=400, stagnation=15)`` (400 ant walks,
+    or 15 iterations without a shorter path).
+    """
 
     name = "iaco"
     Options = IACOOptions

@@ -54,36 +54,44 @@ __all__ = ["MMASOptions", "MMASPlanner", "mmas_iteration", "mmas_episode", "new_
 class MMASOptions:
     """Options of :class:`MMASPlanner`.
 
+    Every default is stated here, and ``tests/test_planners_documented_defaults.py`` holds
+    the code to it.
+
     Attributes
     ----------
-    n_ants : int
+    n_ants : int, default 10
         Ants per iteration.
-    alpha, beta : float
-        Exponents of pheromone and heuristic.
-    rho : float
+    alpha : float, default 1.0
+        Exponent of the pheromone.
+    beta : float, default 3.0
+        Exponent of the heuristic.
+    rho : float, default 0.2
         Evaporation rate in (0, 1).
-    q0 : float
+    q0 : float, default 0.5
         Probability of the greedy (arg-max) choice, in [0, 1).
-    q : float
+    q : float, default 1.0
         Deposit constant Q.
-    tau_ratio : float
+    tau_ratio : float, default 50.0
         a in τ_min = τ_max / a (> 1).
-    deposit : str
+    deposit : str, default "iteration"
         ``"iteration"`` (iteration-best ant deposits) or ``"global"`` (global best).
-    reinit_after : int
+    reinit_after : int, default 10
         Iterations without improvement before τ is reset to τ_max.
-    heuristic : str
-        ``detour`` (default, the octile detour of the step), ``goal`` (octile distance to
-        the goal), ``local`` (paper) or the oracle ``cost-to-go`` (alias ``field``; guided
-        by an exact whole-map search); see :data:`~dmeda_ctrl.planners.base.HEURISTICS`.
-    epsilon : float
-        ε of the ``detour`` and oracle heuristics (η = 1/(detour + ε)); 0.5 by default.
-    local_search : str
-        ``window`` (default), ``shortcut`` or ``none`` (``True``/``False`` = window/none).
-    ls_window, ls_radius, ls_passes : int
-        Window W (path cells, >= 2), corridor radius r (0..8 cells) and passes of the
-        window search.
-    ls_ants : int
+    heuristic : str, default "detour"
+        ``detour`` (the octile detour of the step), ``goal`` (octile distance to the goal),
+        ``local`` (paper) or the oracle ``cost-to-go`` (alias ``field``; guided by an exact
+        whole-map search); see :data:`~dmeda_ctrl.planners.base.HEURISTICS`.
+    epsilon : float, default 0.5
+        ε of the ``detour`` and oracle heuristics (η = 1/(detour + ε)).
+    local_search : str, default "window"
+        ``window``, ``shortcut`` or ``none`` (``True``/``False`` = window/none).
+    ls_window : int, default 40
+        Window W of the window search, in path cells (>= 2).
+    ls_radius : int, default 6
+        Corridor radius r of the window search (0..8 cells).
+    ls_passes : int, default 2
+        Passes of the window search over the path.
+    ls_ants : int, default 1
         Best ants of each iteration that the local search improves.
     """
 
@@ -278,7 +286,11 @@ def mmas_episode(
 
 
 class MMASPlanner(Planner):
-    """Plain MMAS on the grid (baseline of the paper and the inner loop of DE-MMACO)."""
+    """Plain MMAS on the grid (baseline of the paper and the inner loop of DE-MMACO).
+
+    Default termination: ``Termination(max_evaluations=400, stagnation=12)`` (400 ant walks,
+    or 12 iterations without a shorter path).
+    """
 
     name = "mmas"
     Options = MMASOptions

@@ -161,8 +161,40 @@ def rrt_tree(
 
 @dataclass(frozen=True)
 class PSORRTOptions:
-    """Options of :class:`PSORRTPlanner` (see the module docstring; local-search fields as in
-    :class:`~dmeda_ctrl.planners.mmas.MMASOptions`)."""
+    """Options of :class:`PSORRTPlanner` (the method is in the module docstring).
+
+    Every default is stated here, and ``tests/test_planners_documented_defaults.py`` holds
+    the code to it.
+
+    Attributes
+    ----------
+    particles : int, default 6
+        PSO particles, each one point of the (goal bias, step) box.
+    goal_bias_range : tuple of float, default (0.02, 0.5)
+        Box of the goal bias (probability that a sample is the goal).
+    step_range : tuple of float, default (2.0, 12.0)
+        Box of the RRT step (unit moves per extension).
+    max_samples : int, default 3000
+        Samples of one RRT run before it fails.
+    w : float, default 0.7
+        PSO inertia.
+    c1 : float, default 1.5
+        PSO cognitive coefficient.
+    c2 : float, default 1.5
+        PSO social coefficient.
+    heuristic : str, default "none"
+        PSO-RRT has no heuristic: ``"none"`` only.
+    local_search : str, default "window"
+        ``window``, ``shortcut`` or ``none``.
+    ls_window : int, default 40
+        Window W of the window search (path cells, >= 2).
+    ls_radius : int, default 6
+        Corridor radius r of the window search (0..8 cells).
+    ls_passes : int, default 2
+        Passes of the window search.
+    ls_ants : int, default 1
+        Best paths of each iteration that the local search improves.
+    """
 
     particles: int = 6
     goal_bias_range: tuple = (0.02, 0.5)
@@ -198,7 +230,11 @@ class PSORRTOptions:
 
 
 class PSORRTPlanner(Planner):
-    """PSO-tuned RRT with line-of-sight shortcutting (baseline of the paper)."""
+    """PSO-tuned RRT with line-of-sight shortcutting (baseline of the paper).
+
+    Default termination: ``Termination(max_evaluations=36, stagnation=3)`` (36 RRT paths, or
+    3 PSO iterations without a shorter path).
+    """
 
     name = "pso-rrt"
     Options = PSORRTOptions
