@@ -181,7 +181,7 @@ class ChannelLoop:
         First frequency where |S| reaches 1/√2 from below (disturbance attenuation band).
     bandwidth_rad_s : float
         −3 dB bandwidth of T (``control.bandwidth``).
-    open_loop_rhp_poles : int
+    open_loop_rhp_poles : int, default 0
         Poles of L in the open right half plane (:func:`rhp_pole_count`: a multiple pole
         at 0 split by rounding is not counted). When > 0 the closed loop is stable only
         with that many counter-clockwise encirclements of −1, and a negative phase margin
@@ -320,9 +320,10 @@ def rhp_pole_count(A: Any, axis_tol: float = 1e-6) -> int:
       0 — one of them may land at +1e-6 — while their mean stays at the rounding level.
       The largest group of the k eigenvalues nearest 0 whose modulus is within
       10·ε^(1/k)·‖A‖ and whose mean is within 100·n·ε·‖A‖ of 0 is on the axis.
-    * Any eigenvalue with |Re λ| <= *axis_tol* · max|λ| is on the axis: relative to the
-      fastest mode its growth or decay is below what the linearisation can resolve (with
-      the default 1e-6 and poles up to 300 rad/s: time constants beyond an hour).
+    * Any eigenvalue with |Re λ| <= max(*axis_tol* · max|λ|, 100·n·ε·‖A‖) is on the axis:
+      relative to the fastest mode its growth or decay is below what the linearisation can
+      resolve (with the default 1e-6 and poles up to 300 rad/s: time constants beyond an
+      hour), and the second term is the rounding level of the eigensolver.
 
     Parameters
     ----------
@@ -428,7 +429,8 @@ def loop_analysis(
     coordinates : {"acceleration", "torque"}
         Where to cut (see module notes).
     omega : array, optional
-        Frequency grid [rad/s] for the peaks (default 1e-3 ... 1e5, 3000 points).
+        Frequency grid [rad/s] for the peaks; default ``np.logspace(-3, 5, 3000)``
+        (1e-3 ... 1e5 rad/s, 3000 points).
 
     Returns
     -------

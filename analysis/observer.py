@@ -563,8 +563,8 @@ def recommend_bandwidth(
         Square-wave test.
     separation, error_fraction, min_damping, control_noise_increase : float
         Thresholds of rules 2, 1, 3 and 4.
-    candidates : sequence of float
-        Bandwidths tried, smallest first.
+    candidates : sequence of float, default (1, 2, 5, 10, 15, 20, 25, 30, 40, 50, 60, 80, 100)
+        Bandwidths tried [rad/s], smallest first (:data:`DEFAULT_CANDIDATES`).
 
     Returns
     -------

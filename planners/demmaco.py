@@ -52,7 +52,7 @@ PARAMETER_NAMES = ("alpha", "beta", "rho", "q0")
 class DEMMACOOptions:
     """Options of :class:`DEMMACOPlanner`.
 
-    Every default is stated here, and ``tests/test_planners_documented_defaults.py`` holds
+    Every default is stated here, and ``tests/test_documented_defaults.py`` holds
     the code to it.
 
     Attributes

@@ -43,7 +43,7 @@ __all__ = ["IACOOptions", "IACOPlanner"]
 class IACOOptions:
     """Options of :class:`IACOPlanner` (the rules are in the module docstring).
 
-    Every default is stated here, and ``tests/test_planners_documented_defaults.py`` holds
+    Every default is stated here, and ``tests/test_documented_defaults.py`` holds
     the code to it.
 
     Attributes

@@ -54,7 +54,7 @@ __all__ = ["MMASOptions", "MMASPlanner", "mmas_iteration", "mmas_episode", "new_
 class MMASOptions:
     """Options of :class:`MMASPlanner`.
 
-    Every default is stated here, and ``tests/test_planners_documented_defaults.py`` holds
+    Every default is stated here, and ``tests/test_documented_defaults.py`` holds
     the code to it.
 
     Attributes

@@ -163,7 +163,7 @@ def rrt_tree(
 class PSORRTOptions:
     """Options of :class:`PSORRTPlanner` (the method is in the module docstring).
 
-    Every default is stated here, and ``tests/test_planners_documented_defaults.py`` holds
+    Every default is stated here, and ``tests/test_documented_defaults.py`` holds
     the code to it.
 
     Attributes

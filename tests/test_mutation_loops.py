@@ -297,6 +297,20 @@ def test_reduce_keeps_exactly_the_controllable_and_observable_part():
     assert complex(_freq(loops._reduce(static), w[:1])[0]) == pytest.approx(1.5)
 
 
+@pytest.mark.parametrize(("coupling", "order"), [(1e-5, 2), (1e-12, 1)])
+def test_reduce_is_invariant_to_the_time_scale(coupling, order):
+    """The rank threshold is relative (1e-9 of ‖B‖, then of ‖A‖): a mode driven at 1e-5 of
+    the input's strength stays, one at 1e-12 goes, whether the system runs in seconds or
+    in 1e±4 of them (A, B scaled by c).  An absolute threshold would keep the weak mode of
+    a fast system and drop the strong one of a slow system."""
+    orders = []
+    for c in (1e-4, 1e-2, 1.0, 1e2, 1e4):
+        A = c * np.diag([-1.0, -2.0, -3.0])
+        B = c * np.array([[1.0], [coupling], [0.0]])
+        orders.append(loops._reduce(control.ss(A, B, [[1.0, 1.0, 1.0]], [[0.0]])).nstates)
+    assert orders == [order] * 5
+
+
 # --------------------------------------------------------------------------- rhp_pole_count
 def test_rhp_count_rounding_floor_without_the_relative_tolerance():
     """With ``axis_tol = 0`` only the rounding level decides: a real part of 0.5·100·n·ε·‖A‖
@@ -309,6 +323,33 @@ def test_rhp_count_rounding_floor_without_the_relative_tolerance():
         A = np.diag([-1.0, -2.0, delta])
         assert np.linalg.norm(A, 2) == scale
         assert loops.rhp_pole_count(A, axis_tol=0.0) == expected, delta
+
+
+@pytest.mark.parametrize(("factor", "expected"), [(0.99, 0), (1.01, 1)])
+def test_rhp_count_rounding_floor_is_exactly_the_documented_level(factor, expected):
+    """The second rule's floor is 100·n·ε·‖A‖, to 1 %: a real part 1 % below it is on the
+    axis, 1 % above it is counted (no group of the first rule forms: |λ| ≫ 10·ε^(1/k)·‖A‖)."""
+    level = 100.0 * 3 * np.finfo(float).eps * 2.0
+    assert loops.rhp_pole_count(np.diag([-1.0, -2.0, factor * level]), axis_tol=0.0) == expected
+
+
+@pytest.mark.parametrize(("factor", "expected"), [(0.95, 0), (1.05, 1)])
+def test_rhp_count_zero_group_modulus_bound_is_the_documented_one(factor, expected):
+    """First rule, k = 2: the pair ±δ (mean exactly 0) is a split double pole at 0 when
+    δ <= 10·ε^(1/2)·‖A‖; 5 % beyond that bound +δ is a genuine RHP pole (‖A‖ = 1)."""
+    delta = factor * 10.0 * math.sqrt(np.finfo(float).eps)
+    assert loops.rhp_pole_count(np.diag([delta, -delta, -1.0]), axis_tol=0.0) == expected
+
+
+@pytest.mark.parametrize(("factor", "expected"), [(0.995, 0), (1.005, 1)])
+def test_rhp_count_zero_group_mean_bound_is_the_documented_one(factor, expected):
+    """First rule, k = 2: a pair m ± d with |m ± d| inside the modulus bound is on the axis
+    when its mean m <= 100·n·ε·‖A‖ (n = 3, ‖A‖ = 1), to 0.5 %; above it, m + d counts."""
+    d = 0.9 * 10.0 * math.sqrt(np.finfo(float).eps)
+    m = factor * 100.0 * 3 * np.finfo(float).eps
+    A = np.diag([m + d, m - d, -1.0])
+    assert np.mean(np.diag(A)[:2]) == pytest.approx(m, rel=1e-6)
+    assert loops.rhp_pole_count(A, axis_tol=0.0) == expected
 
 
 @pytest.mark.parametrize("rising", [True, False])

@@ -1,9 +1,10 @@
-"""Every planner's documented defaults are its real ones.
+"""Documented defaults are the real ones.
 
-Each options class states every default in its numpydoc ``Attributes`` section
-(``name : type, default VALUE``) and each planner class its default termination
-(``Default termination: ``Termination(...)````).  These tests read the docstrings as a user
-would and hold the code to them: a changed default must change its documentation too.
+A numpydoc entry ``name : type, default VALUE`` (``Parameters`` or ``Attributes``) states a
+default.  Each planner's options class states every one of its defaults so, and each
+planner class its default termination (``Default termination: ``Termination(...)````);
+some analysis functions and results state theirs.  These tests read the docstrings as a
+user would and hold the code to them: a changed default must change its documentation too.
 """
 
 from __future__ import annotations
@@ -11,10 +12,13 @@ from __future__ import annotations
 import ast
 import dataclasses
 import inspect
+import json
 import re
 
+import numpy as np
 import pytest
 
+from dmeda_ctrl.analysis import loops, observer
 from dmeda_ctrl.planners.base import PLANNERS
 from dmeda_ctrl.termination import Termination
 
@@ -23,14 +27,14 @@ _ENTRY = re.compile(r"^(\w+) : [^\n]*?, default (.+)$")
 _TERMINATION = re.compile(r"Default termination: ``(Termination\(.*?\))``", re.S)
 
 
-def _documented(cls: type) -> dict[str, object]:
-    """``name -> default`` of the ``Attributes`` section of *cls*'s docstring."""
-    doc = inspect.cleandoc(cls.__doc__ or "")
-    if "Attributes\n----------\n" not in doc:
+def _documented(obj: object, section: str = "Attributes") -> dict[str, object]:
+    """``name -> default`` of a numpydoc section of *obj*'s docstring."""
+    doc = inspect.cleandoc(obj.__doc__ or "")
+    head = f"{section}\n{'-' * len(section)}\n"
+    if head not in doc:
         return {}
-    section = doc.split("Attributes\n----------\n", 1)[1]
     out: dict[str, object] = {}
-    for line in section.splitlines():
+    for line in doc.split(head, 1)[1].splitlines():
         match = _ENTRY.match(line)
         if match:
             out[match.group(1)] = ast.literal_eval(match.group(2))
@@ -88,3 +92,38 @@ def test_every_default_termination_is_documented_and_true(name):
     assert documented, f"{planner.__name__} does not state its default termination"
     assert planner.default_termination == Termination(**documented)
     assert planner().termination == planner.default_termination
+
+
+@pytest.mark.parametrize(
+    ("function", "names"),
+    [(observer.recommend_bandwidth, {"candidates"})],
+)
+def test_documented_function_defaults_are_the_signatures(function, names):
+    documented = _documented(function, "Parameters")
+    assert set(documented) >= names
+    signature = inspect.signature(function).parameters
+    for name, value in documented.items():
+        assert (
+            tuple(signature[name].default) == value
+            if isinstance(value, tuple)
+            else signature[name].default == value
+        )
+    assert documented["candidates"] == observer.DEFAULT_CANDIDATES
+
+
+def test_documented_result_defaults_are_the_fields():
+    documented = _documented(loops.ChannelLoop)
+    assert documented == {"open_loop_rhp_poles": 0}
+    fields = {f.name: f.default for f in dataclasses.fields(loops.ChannelLoop)}
+    assert fields["open_loop_rhp_poles"] == 0
+
+
+def test_loop_analysis_default_grid_is_the_documented_one():
+    """``omega`` defaults to ``np.logspace(-3, 5, 3000)``: passing that grid gives the same
+    numbers, bit for bit."""
+    doc = " ".join(loops.loop_analysis.__doc__.split())
+    assert "default ``np.logspace(-3, 5, 3000)``" in doc
+    default = json.dumps(loops.loop_analysis().to_dict(), sort_keys=True)  # NaN-safe equality
+    assert default == json.dumps(
+        loops.loop_analysis(omega=np.logspace(-3, 5, 3000)).to_dict(), sort_keys=True
+    )
