@@ -461,15 +461,22 @@ def grid_map(
         2-D ``(H, W)`` or 3-D ``(D, H, W)`` occupancy, nonzero = obstacle.
     name : str
         Label used in messages and plots.
-    inflate : float
-        Robot radius to grow the obstacles by (same unit as *cell_size*); 0 = none.
-    cell_size : float
-        Edge length of a cell, for the inflation radius.
+    inflate : float, default 0.0
+        Robot radius to grow the obstacles by (same unit as *cell_size*, finite, >= 0);
+        0 = none.
+    cell_size : float, default 1.0
+        Edge length of a cell, for the inflation radius (finite, > 0).
 
     Returns
     -------
     GridMap
         The map.
+
+    Raises
+    ------
+    MapError
+        The array is empty, not numeric or not finite, or *inflate* / *cell_size* is out of
+        its range (checked whether or not the map is inflated).
     """
     arr = np.asarray(blocked)
     if arr.size == 0:
@@ -478,5 +485,10 @@ def grid_map(
         raise MapError(f"map array must be numeric or boolean, got dtype {arr.dtype}")
     if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
         raise MapError("map array contains NaN or infinite values")
+    if not (math.isfinite(inflate) and inflate >= 0 and math.isfinite(cell_size) and cell_size > 0):
+        raise MapError(
+            f"inflate must be a finite radius >= 0 and cell_size a finite size > 0, "
+            f"got inflate={inflate!r}, cell_size={cell_size!r}"
+        )
     grid = GridMap(arr != 0, name=name)
     return grid.inflate(inflate, cell_size) if inflate > 0 else grid

@@ -87,6 +87,19 @@ def test_inflation_grows_obstacles_by_radius():
     assert grid_map(a, inflate=0.25, cell_size=0.5).blocked.sum() == 1
 
 
+@pytest.mark.parametrize(
+    ("inflate", "cell_size"),
+    [(math.nan, 1.0), (-0.5, 1.0), (math.inf, 1.0), (0.0, 0.0), (0.0, math.nan), (0.5, -1.0)],
+)
+def test_grid_map_refuses_a_bad_inflation_even_when_it_would_not_inflate(inflate, cell_size):
+    """A NaN or negative radius used to pass silently (``NaN > 0`` is false, so the map came
+    back uninflated), as did any cell size with ``inflate=0``: both are now one-line errors."""
+    with pytest.raises(
+        MapError, match=r"inflate must be a finite radius >= 0 and cell_size a finite size > 0"
+    ):
+        grid_map(np.zeros((3, 3)), inflate=inflate, cell_size=cell_size)
+
+
 def test_text_grid_errors_name_the_line(tmp_path):
     with pytest.raises(MapError, match=r"line 3: row has 2 cells, expected 3 \(ragged"):
         parse_text_grid("...\n.#.\n..\n")
