@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.analysis import loops, observer
+from dmeda_ctrl.planners import grid
 from dmeda_ctrl.planners.base import PLANNERS
 from dmeda_ctrl.termination import Termination
 
@@ -96,18 +97,19 @@ def test_every_default_termination_is_documented_and_true(name):
 
 @pytest.mark.parametrize(
     ("function", "names"),
-    [(observer.recommend_bandwidth, {"candidates"})],
+    [(observer.recommend_bandwidth, {"candidates"}), (grid.grid_map, {"inflate", "cell_size"})],
 )
 def test_documented_function_defaults_are_the_signatures(function, names):
     documented = _documented(function, "Parameters")
     assert set(documented) >= names
     signature = inspect.signature(function).parameters
     for name, value in documented.items():
-        assert (
-            tuple(signature[name].default) == value
-            if isinstance(value, tuple)
-            else signature[name].default == value
-        )
+        default = signature[name].default
+        assert (tuple(default) if isinstance(value, tuple) else default) == value, name
+
+
+def test_the_documented_candidate_grid_is_the_module_constant():
+    documented = _documented(observer.recommend_bandwidth, "Parameters")
     assert documented["candidates"] == observer.DEFAULT_CANDIDATES
 
 
