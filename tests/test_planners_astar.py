@@ -105,3 +105,24 @@ def test_astar_matches_movingai_optimal_lengths(movingai_dir, name):
     if name.startswith("gppc2021"):  # keep the unreachable (length 0) lines in the sample
         sample += [p for p in problems if p.unreachable]
     _check_scenarios(grid, sample)
+
+
+def test_ties_in_f_go_to_the_larger_g():
+    """The documented tie rule, worked out by hand.  From (1, 1) to (3, 0) (row, column) on
+
+        ..#..
+        ....#
+        .....
+        .#.##
+        .#...
+
+    two open cells tie at f = 1 + √2 after the start: (2, 0) with g = √2, h = 1, and (2, 1)
+    with g = 1, h = √2.  The deeper (2, 0) goes first; it reaches the goal at
+    f = 1 + √2, which again beats (2, 1) on g.  So A* expands the start, (2, 0) and the
+    goal: 3 cells (the newest-first order expands (2, 1) too: 4)."""
+    rows = ["..#..", "....#", ".....", ".#.##", ".#..."]
+    g = grid_map(np.array([[c == "#" for c in r] for r in rows]))
+    res = astar_search(g, 1 * 5 + 1, 3 * 5 + 0)
+    assert [divmod(int(c), 5) for c in res.path] == [(1, 1), (2, 0), (3, 0)]
+    assert res.length == pytest.approx(1 + math.sqrt(2), rel=1e-15)
+    assert res.expanded == 3
