@@ -296,6 +296,40 @@ def test_model_functions_report_a_function_that_fails_with_sx_and_mx():
         model_functions(bad)
 
 
+def test_a_model_only_mx_can_trace_is_built_from_mx_symbols():
+    """A mass-matrix model solving M(p)·a = f with a linear-solver plugin (``ca.solve(..., "qr")``)
+    cannot be called with SX symbols ("'solve' with plugin not defined for SX"); the
+    Functions are then built from MX symbols, with the values of NumPy's solve (1e-12)."""
+    t, x, u, p = ca.MX.sym("t"), ca.MX.sym("x", 2), ca.MX.sym("u", 1), ca.MX.sym("p", 2)
+    mass = ca.vertcat(ca.horzcat(p[0], 0.2), ca.horzcat(0.2, p[1]))
+    acc = ca.solve(mass, ca.vertcat(u[0] - x[0], -x[1]), "qr")
+    f = ca.Function("f", [t, x, u, p], [acc, x[0] + 0 * t])
+    with pytest.raises(RuntimeError):
+        f(ca.SX.sym("t"), ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 2))
+    spec = ModelSpec(
+        identifier="mass", description="", states=(FMUVariable("a", 0.1), FMUVariable("b", 0.2)),
+        inputs=(FMUVariable("f", 1.0),), parameters=(FMUVariable("m1", 2.0), FMUVariable("m2", 3.0)),
+        outputs=(FMUVariable("y", 0.0),), function=f,
+    )  # fmt: skip
+    ev, step, _ = model_functions(spec)
+    assert ev.is_a("MXFunction")
+    xdot, y = ev(0.0, [0.1, 0.2], [1.0], [2.0, 3.0])
+    expected = np.linalg.solve([[2.0, 0.2], [0.2, 3.0]], [1.0 - 0.1, -0.2])
+    np.testing.assert_allclose(np.asarray(xdot).ravel(), expected, rtol=1e-12)
+    assert float(y) == 0.1
+
+    def rhs(z):  # the same model in NumPy, for one classical RK4 step by hand
+        return np.linalg.solve([[2.0, 0.2], [0.2, 3.0]], [1.0 - z[0], -z[1]])
+
+    z, h = np.array([0.1, 0.2]), 0.01
+    k1 = rhs(z)
+    k2 = rhs(z + h / 2 * k1)
+    k3 = rhs(z + h / 2 * k2)
+    k4 = rhs(z + h * k3)
+    x1 = np.asarray(step(0.0, z, [1.0], [2.0, 3.0], h)).ravel()
+    np.testing.assert_allclose(x1, z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), rtol=1e-12)
+
+
 def test_model_functions_without_states_or_without_outputs():
     """Empty xdot / y: the directional derivative has an empty (0 x 1) part, the other by hand."""
     t, u, p = ca.SX.sym("t"), ca.SX.sym("u"), ca.SX.sym("p")
