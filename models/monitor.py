@@ -372,7 +372,20 @@ class DivergenceMonitor:
         extremes : ndarray (3, >= n), optional
             Precomputed maximum, minimum and sum of each state over the chunk (the compiled
             simulator's; saves the reductions).
+
+        Raises
+        ------
+        ModelError
+            *times* and *states* (or *applied*) do not have one row per sample: a check
+            would pair a state with another sample's time.
+        DivergenceError
+            A sample is out of bounds or the probe finds growth.
         """
+        if times.shape[0] != states.shape[0] or (applied is not None and applied.shape[0] != times.shape[0]):
+            raise ModelError(
+                f"divergence monitor: {times.shape[0]} times for {states.shape[0]} state rows"
+                + ("" if applied is None else f" and {applied.shape[0]} applied rows")
+            )
         if times.size == 0:
             return
         begin = time.thread_time()

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.config import Config, DynamicGains, default_config
-from dmeda_ctrl.errors import DivergenceError, SimulationError
+from dmeda_ctrl.errors import DivergenceError, ModelError, SimulationError
 from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
 from dmeda_ctrl.models.evaluate import BufferedFunction
 from dmeda_ctrl.models.integrators import rk4_step
@@ -167,6 +167,20 @@ def test_growth_and_non_finite_are_detected_in_chunks():
     with pytest.raises(DivergenceError, match="non-finite state") as info:
         nan.check_chunk(t, x)
     assert info.value.t == pytest.approx(t[1234])
+
+
+def test_a_chunk_must_have_one_time_per_state_row():
+    """A check pairs each state with its own sample's time; mismatched rows are refused
+    instead of read out of step (the sample-by-sample CVODES path once risked it)."""
+    loop, mon = _synthetic_monitor()
+    t = np.arange(0.0, 1.0, 0.1)
+    x = np.tile(loop.x0(), (t.size, 1))
+    with pytest.raises(ModelError, match="divergence monitor: 2 times for 1 state rows"):
+        mon.check_chunk(t[3:5], x[3:4])
+    with pytest.raises(ModelError, match="10 times for 10 state rows and 9 applied rows"):
+        mon.check_chunk(t, x, np.zeros((9, 2)))
+    mon.check_chunk(t[3:4], x[3:4])  # one sample, one row: fine
+    mon.check_chunk(t[:0], x[:0])
 
 
 @pytest.mark.parametrize(
