@@ -481,3 +481,60 @@ def test_read_cells_reports_the_window_searchs_reads():
     assert reads["local_search"].dtype == bool and reads["local_search"].any()
     assert np.array_equal(reads["local_search"], colony.ls.reads.astype(bool))
     assert not reads["walk"].any() and not reads["heuristic"].any()
+
+
+# --- heuristic kernels (mutants #0-86) ---
+def _impossible_geometric(grid):
+    """Moves that leave the box, from the cell coordinates (the obstacles are not read)."""
+    dims = np.array(grid.shape[::-1])  # (W, H[, D])
+    want = np.zeros(grid.neighbours.shape, dtype=bool)
+    for i, c in _cells(grid.shape):
+        for k, d in enumerate(np.asarray(grid.dirs)):
+            j = np.array(c) + d
+            want[i, k] = bool(((j < 0) | (j >= dims)).any())
+    return want
+
+
+@pytest.mark.parametrize("shape", [(4, 5), (2, 3, 4)])
+@pytest.mark.parametrize("mode", ["local", "goal", "detour", "cost-to-go"])
+def test_impossible_moves_are_minus_infinity_and_nothing_else_is_infinite_or_nan(shape, mode):
+    """An impossible move has log η = -inf exactly (η = 0: the roulette never takes it), never
+    +inf or NaN; every other entry is finite.  Geometric: off-map moves; oracle: blocked moves
+    and moves from or into cells that cannot reach the goal (independent Dijkstra)."""
+    blocked = np.zeros(shape, dtype=bool)
+    blocked.flat[[3, 7, 8]] = True
+    grid = grid_map(blocked)
+    goal = grid.n_cells - 1
+    log_eta = heuristic_log_eta(grid, goal, mode, epsilon=0.2)[0]
+    if mode == "cost-to-go":
+        h = _dijkstra(grid, goal)
+        assert np.isinf(h).sum() >= 3  # the blocked cells at least
+        nbr = grid.neighbours
+        impossible = (nbr < 0) | ~np.isfinite(h)[:, None] | ~np.isfinite(h[np.maximum(nbr, 0)])
+    else:
+        impossible = _impossible_geometric(grid)
+    assert impossible.any() and not impossible.all()
+    assert np.array_equal(log_eta == -np.inf, impossible)
+    assert np.isfinite(log_eta[~impossible]).all()
+
+
+@pytest.mark.parametrize("shape", [(40, 50), (8, 9, 10)])
+def test_oracle_clamps_the_rounding_of_negative_detours(shape):
+    """On open maps the float cost-to-go rounds some detours d + h_j - h_i to about -1e-14
+    (equal-length routes summed in another order).  The documented max(., 0) clamp makes
+    log η <= -log eps hold exactly (no tolerance), with equality on those steps; every entry
+    matches an independent Dijkstra to 1e-12."""
+    grid = grid_map(np.zeros(shape, dtype=bool))
+    eps = 0.3
+    log_eta, field, _ = heuristic_log_eta(grid, 0, "field", epsilon=eps)
+    nbr = grid.neighbours
+    i, k = np.nonzero(nbr >= 0)
+    j = nbr[i, k]
+    detour = grid.step_cost[k] + field[j] - field[i]
+    assert (detour < 0).any() and detour.min() > -1e-12  # the premise: rounding, not a bug
+    assert (log_eta[i, k] <= -math.log(eps)).all()
+    assert (log_eta[i, k][detour <= 0] == -math.log(eps)).all()
+    h = _dijkstra(grid, 0)
+    want = [-math.log(max(grid.step_cost[b] + h[c] - h[a], 0.0) + eps) for a, b, c in zip(i, k, j)]
+    np.testing.assert_allclose(log_eta[i, k], want, rtol=0, atol=1e-12)
+    assert (log_eta[nbr < 0] == -np.inf).all()
