@@ -91,7 +91,7 @@ def _detour_log_eta_kernel(nbr, cost, field, epsilon, out):
 
 
 def heuristic_log_eta(
-    grid: GridMap, goal: int, heuristic: str, epsilon: float = 0.1
+    grid: GridMap, goal: int, heuristic: str, epsilon: float = 0.5
 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
     """log η for every (cell, direction), the cost-to-go used (oracle only) and the cells read.
 
@@ -102,9 +102,9 @@ def heuristic_log_eta(
     goal : int
         Linear index of the goal.
     heuristic : str
-        ``goal``, ``local`` or the oracle ``cost-to-go`` (alias ``field``).
-    epsilon : float
-        ε of the oracle's detour heuristic.
+        ``goal``, ``local``, ``detour`` or the oracle ``cost-to-go`` (alias ``field``).
+    epsilon : float, default 0.5
+        ε of the detour and oracle heuristics (η = 1/(detour + ε)); the planners' default.
 
     Returns
     -------
@@ -280,9 +280,9 @@ class Colony:
     start, goal : int
         Linear indices.
     heuristic : str
-        ``goal``, ``local`` or the oracle ``cost-to-go`` (alias ``field``).
-    epsilon : float
-        ε of the oracle's detour heuristic.
+        ``goal``, ``local``, ``detour`` or the oracle ``cost-to-go`` (alias ``field``).
+    epsilon : float, default 0.5
+        ε of the detour and oracle heuristics (η = 1/(detour + ε)); the planners' default.
     max_ants : int
         Largest number of ants per call.
     tau0 : float

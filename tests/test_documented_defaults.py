@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.analysis import loops, observer
-from dmeda_ctrl.planners import grid
+from dmeda_ctrl.planners import antwalk, grid
 from dmeda_ctrl.planners.base import PLANNERS
 from dmeda_ctrl.termination import Termination
 
@@ -97,7 +97,11 @@ def test_every_default_termination_is_documented_and_true(name):
 
 @pytest.mark.parametrize(
     ("function", "names"),
-    [(observer.recommend_bandwidth, {"candidates"}), (grid.grid_map, {"inflate", "cell_size"})],
+    [
+        (observer.recommend_bandwidth, {"candidates"}),
+        (grid.grid_map, {"inflate", "cell_size"}),
+        (antwalk.heuristic_log_eta, {"epsilon"}),
+    ],
 )
 def test_documented_function_defaults_are_the_signatures(function, names):
     documented = _documented(function, "Parameters")
@@ -129,3 +133,9 @@ def test_loop_analysis_default_grid_is_the_documented_one():
     assert default == json.dumps(
         loops.loop_analysis(omega=np.logspace(-3, 5, 3000)).to_dict(), sort_keys=True
     )
+
+
+def test_the_heuristic_kernels_default_epsilon_is_the_planners():
+    default = inspect.signature(antwalk.heuristic_log_eta).parameters["epsilon"].default
+    for name in ("mmas", "de-mmaco", "iaco"):
+        assert PLANNERS.get(name).Options().epsilon == default, name
