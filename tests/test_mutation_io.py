@@ -8,6 +8,7 @@ patching the one ``os`` function for the one path concerned, since the tests may
 from __future__ import annotations
 
 import errno
+import inspect
 import json
 import os
 import stat
@@ -103,8 +104,14 @@ def test_folder_with_too_many_entries_is_refused(tmp_path, monkeypatch):
     out = _dmeda_folder(tmp_path / "out", ("a.txt", "b.txt", "c.txt", "d.txt"))
     real = folders._folder_entries
     monkeypatch.setattr(folders, "_folder_entries", lambda folder, cap=3: real(folder, cap))
-    with pytest.raises(OutputPathError, match="holds too many files to check; choose a new folder"):
+    with pytest.raises(
+        OutputPathError, match="holds more than 100,000 entries, more than dmeda checks; choose"
+    ):
         check_output_directory(out, force=True)
+    assert "more than :data:`MAX_CHECKED_ENTRIES` (100 000) entries" in " ".join(
+        check_output_directory.__doc__.split()
+    )
+    assert inspect.signature(real).parameters["cap"].default == folders.MAX_CHECKED_ENTRIES == 100_000
 
 
 @pytest.mark.parametrize(

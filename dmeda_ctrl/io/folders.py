@@ -36,7 +36,13 @@ from .temporaries import (
     clean_stale_temporaries,
 )
 
-__all__ = ["OUTPUT_MARKER", "check_output_directory", "output_directory", "atomic_directory"]
+__all__ = [
+    "OUTPUT_MARKER",
+    "MAX_CHECKED_ENTRIES",
+    "check_output_directory",
+    "output_directory",
+    "atomic_directory",
+]
 
 #: File written into every output folder; a folder holding it may be replaced with ``force``.
 OUTPUT_MARKER = ".dmeda-output.json"
@@ -65,7 +71,12 @@ def _marker_files(folder: Path) -> set[str] | None:
     return set(files)
 
 
-def _folder_entries(folder: Path, cap: int = 100_000) -> set[str] | None:
+#: Entries of an earlier output folder :func:`check_output_directory` lists before it gives
+#: up and refuses the folder (no dmeda command writes that many).
+MAX_CHECKED_ENTRIES = 100_000
+
+
+def _folder_entries(folder: Path, cap: int = MAX_CHECKED_ENTRIES) -> set[str] | None:
     """Relative POSIX paths of every file and folder below *folder* (None beyond *cap*)."""
     out: set[str] = set()
     for root, dirs, files in os.walk(folder):
@@ -90,6 +101,8 @@ def check_output_directory(path: _PathLike, force: bool = False) -> Path:
     *force*; anything else — a non-empty folder without the marker or with files dmeda did
     not write, the current folder or one of its ancestors, the home folder, ``/``, an
     existing file, a symbolic link, a path below a file — is refused, with or without *force*.
+    A folder of more than :data:`MAX_CHECKED_ENTRIES` (100 000) entries is refused without
+    being listed to the end.
 
     Parameters
     ----------
@@ -145,7 +158,10 @@ def _check_replaceable(target: Path, name: str, force: bool) -> None:
         )
     entries = _folder_entries(target)
     if entries is None:
-        raise OutputPathError(f"output folder {name!r} holds too many files to check; choose a new folder")
+        raise OutputPathError(
+            f"output folder {name!r} holds more than {MAX_CHECKED_ENTRIES:,} entries, "
+            "more than dmeda checks; choose a new folder"
+        )
     extra = sorted(entries - written - {OUTPUT_MARKER})
     if extra:
         shown = ", ".join(extra[:3]) + (", ..." if len(extra) > 3 else "")
