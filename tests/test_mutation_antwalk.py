@@ -538,3 +538,52 @@ def test_oracle_clamps_the_rounding_of_negative_detours(shape):
     want = [-math.log(max(grid.step_cost[b] + h[c] - h[a], 0.0) + eps) for a, b, c in zip(i, k, j)]
     np.testing.assert_allclose(log_eta[i, k], want, rtol=0, atol=1e-12)
     assert (log_eta[nbr < 0] == -np.inf).all()
+
+
+# --- rest of walk_ants (mutants #132-176) ---
+def test_at_beta_zero_the_transition_rule_ignores_eta_but_a_zero_eta_stays_no_move():
+    """β = 0: w = τ^α, so P(A) = τ_A^α/(τ_A^α + τ_B^α) whatever η_A, η_B (4000 ants, 4.5 σ);
+    every other move of the two-route grid has η = 0 (log η = −inf), and 0·(−inf) must not
+    open it: every ant takes A or B, three cells each."""
+    alpha = 1.5
+    colony, route_a, route_b = _two_routes(2.0, 1.0, 1e-3, 1.0)  # η would favour B 1000 : 1
+    p_a = 2.0**alpha / (2.0**alpha + 1.0)
+    best = colony.walk(4000, alpha, 0.0, 0.0, np.random.default_rng(3))
+    lens, lengths = colony.lens[:4000], colony.lengths[:4000]
+    assert (lens == 3).all()
+    took_a = np.isclose(lengths, 2.0, rtol=0, atol=1e-12)
+    assert (took_a | np.isclose(lengths, 2 * math.sqrt(2), rtol=0, atol=1e-12)).all()
+    assert abs(took_a.mean() - p_a) < 4.5 * math.sqrt(p_a * (1 - p_a) / 4000)
+    assert np.array_equal(colony.paths[took_a, :3], np.tile(route_a, (took_a.sum(), 1)))
+    assert np.array_equal(colony.paths[~took_a, :3], np.tile(route_b, ((~took_a).sum(), 1)))
+    assert lengths[best] == 2.0 and colony.best_path.tolist() == list(route_a)
+
+
+@pytest.mark.parametrize(("beta", "q0"), [(0.0, 0.0), (0.0, 0.4), (2.2, 0.0)])
+def test_walks_with_zero_eta_moves_equal_the_replica_also_at_beta_zero(beta, q0):
+    """A random 12 % of the moves get η = 0 (log η = −inf) on a 9 x 11 maze: the walks, with
+    β = 0 as well (where 0·(−inf) is NaN), equal the replica's draw for draw (which never forms
+    β·log η for such a move), no ant steps along an η = 0 move, and most ants arrive."""
+    from dmeda_ctrl.planners.antwalk import Colony
+
+    grid = _maze((9, 11), 4, 0.3)
+    start, goal = grid.n_cells - 1, 0
+    colony = Colony(grid, start, goal, "goal", 0.1, 40, 1.0)
+    gen = np.random.default_rng(11)
+    colony.tau[:] = gen.uniform(0.2, 3.0, colony.tau.shape)
+    zero = gen.random(colony.log_eta.shape) < 0.12
+    colony.log_eta[zero] = -np.inf
+    for rng_seed in (200, 201):
+        seed = int(np.random.default_rng(rng_seed).integers(0, 2**31 - 1))
+        want, _ = _replica(
+            grid.neighbours, grid.step_cost, colony.tau, colony.log_eta, 1.3, beta, q0, start, goal, 40, seed
+        )
+        colony.walk(40, 1.3, beta, q0, np.random.default_rng(rng_seed))
+        arrived = 0
+        for a, (path, steps, length) in enumerate(want):
+            got_path, got_dirs, got_length = colony.ant(a)
+            assert got_path.tolist() == path and got_dirs[: len(steps)].tolist() == steps
+            assert got_length == length
+            assert not zero[path[:-1], steps].any()
+            arrived += bool(path)
+        assert arrived >= 30
