@@ -98,6 +98,25 @@ def test_without_the_monitor_a_diverged_run_is_still_refused(method):
         assert "monitor" not in res.meta and np.all(np.isfinite(res.states))
 
 
+@pytest.mark.parametrize("steps_per_chunk", [2, 3, 200])
+def test_without_the_monitor_the_first_non_finite_sample_is_found_across_chunks(steps_per_chunk):
+    """Without the monitor only chunks whose state sums are not finite are scanned: the
+    time reported is still the first non-finite sample's, found here by a full scan of an
+    independent run (the diverging line at dt = 0.2 s, non-finite from sample 4 on: in the
+    third or second chunk of 2 or 3 steps, in the only one of 200)."""
+    from dmeda_ctrl.models.fixed_step import fixed_step_simulator, initial_state, integrate
+
+    loop = closed_loop(reference="line")
+    sim = fixed_step_simulator(loop, 0.2, steps_per_chunk=steps_per_chunk)
+    x0, p = loop.x0(), loop.p0
+    rec = integrate(sim, initial_state(loop, sim, x0, p), p, 101, loop.t0)
+    bad = np.flatnonzero(~np.all(np.isfinite(rec["states"]), axis=1))
+    assert bad.size and (bad[0] >= steps_per_chunk or steps_per_chunk == 200)
+    with pytest.raises(DivergenceError, match="non-finite state") as info:
+        sim_mod._simulate_fixed(loop, sim, x0, p, 100, 0, None, {})
+    assert info.value.t == pytest.approx(loop.t0 + 0.2 * bad[0], abs=1e-12)
+
+
 def test_monitor_argument():
     loop = closed_loop(reference="line")
     assert sim_mod._monitor_options(True) is sim_mod._DEFAULT_MONITOR
