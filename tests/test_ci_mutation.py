@@ -1,0 +1,51 @@
+"""The mutation runner's ``--changed`` selection (``.ci/mutation``, the habit on a branch)."""
+
+from __future__ import annotations
+
+import importlib.machinery
+import importlib.util
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+RUNNER = Path(__file__).resolve().parents[1] / ".ci" / "mutation"
+
+pytestmark = pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
+
+
+def _runner():
+    loader = importlib.machinery.SourceFileLoader("ci_mutation", str(RUNNER))
+    spec = importlib.util.spec_from_loader("ci_mutation", loader)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["ci_mutation"] = module  # its dataclasses look their module up
+    loader.exec_module(module)
+    return module
+
+
+def _git(repo: Path, *args: str) -> None:
+    subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True)
+
+
+def test_changed_lines_are_the_added_and_modified_lines_of_the_work_tree(tmp_path, monkeypatch):
+    """A 10-line file; after the commit, line 3 changed, lines 6-7 removed, two lines added
+    after line 8 (uncommitted): the new file's lines 3 and 7-8 are the changed ones."""
+    runner = _runner()
+    _git(tmp_path, "init", "-q")
+    _git(tmp_path, "config", "user.email", "t@example.org")
+    _git(tmp_path, "config", "user.name", "t")
+    module = tmp_path / "m.py"
+    module.write_text("".join(f"x{i} = {i}\n" for i in range(1, 11)))
+    _git(tmp_path, "add", "m.py")
+    _git(tmp_path, "commit", "-q", "-m", "one")
+    lines = module.read_text().splitlines()
+    lines[2] = "x3 = 33"
+    new = lines[:5] + lines[7:8] + ["y = 1", "z = 2"] + lines[8:]
+    module.write_text("\n".join(new) + "\n")
+    monkeypatch.setattr(runner, "ROOT", tmp_path)
+    assert runner.changed_lines("HEAD", "m.py") == {3, 7, 8}
+    assert runner.changed_lines("HEAD", "other.py") == set()
+    with pytest.raises(SystemExit, match="git diff no-such-rev failed"):
+        runner.changed_lines("no-such-rev", "m.py")
