@@ -25,7 +25,6 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from .compiled import compile_source
-from .native_chunk import NATIVE_FLAGS
 
 __all__ = ["SUMS", "numpy_sums", "native_sums", "sums_kernel"]
 
@@ -128,10 +127,10 @@ int dmeda_chunk_sums(long n, const double* t, double t0, const double* const* pt
 }
 """
 
-#: Compiler flags of the kernel: the driver's, at -O3 (it vectorises the loads) and without
-#: errno for ``sqrt`` (its argument is never negative) — 60 → 5 ns per sample here.  Neither
-#: reassociates floating-point sums: results are those of the source as written.
-SUMS_FLAGS = ("-O3", "-fno-math-errno", *NATIVE_FLAGS[1:])
+#: Compiler flags of the kernel: -O3, and no errno for ``sqrt`` (its argument is never
+#: negative), which takes it from 60 to 25 ns per sample here.  Neither reassociates
+#: floating-point sums: results are those of the source as written.
+SUMS_FLAGS = ("-O3", "-fno-math-errno")
 
 #: Digest of the kernel's source and flags (part of the cached library's recipe).
 SUMS_DIGEST = hashlib.sha256((_SOURCE + repr(SUMS_FLAGS)).encode()).hexdigest()[:16]

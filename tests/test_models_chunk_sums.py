@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import math
 
 import numpy as np
@@ -112,6 +113,51 @@ def test_bad_arrays_are_refused_before_the_kernel_reads_them():
     with pytest.raises(ValueError, match="outside the chunk"):
         call(k_ss=51)
     assert call(kept=[slice(0, 50)])[SUMS.index("n_est")] == 50
+    # the limits themselves are fine: an empty window, the steady state starting at the end,
+    # and states/refs of exactly the five columns read
+    assert call(kept=[slice(5, 5), slice(50, 50)])[SUMS.index("n_est")] == 0
+    assert call(k_ss=50)[SUMS.index("sq_ep_ss")] == 0.0
+    narrow = call(
+        states=np.ascontiguousarray(c["states"][:, :5]), refs=np.ascontiguousarray(c["refs"][:, :5])
+    )
+    np.testing.assert_array_equal(narrow, call())
+    # a view whose rows are not a whole number of float64 entries apart
+    raw = np.zeros(50 * 76 + 8, dtype=np.uint8)
+    skewed = np.lib.stride_tricks.as_strided(raw.view(np.float64)[:1], shape=(50, 9), strides=(76, 8))
+    with pytest.raises(ValueError, match="states is not aligned on float64 entries"):
+        call(states=skewed)
+
+
+def test_numpy_sums_without_estimates_ignore_the_estimation_windows():
+    c = _chunk(np.random.default_rng(4), 30)
+    args = (c["t"], 1.5, c["states"], c["refs"], c["errors"], None)
+    with_windows = numpy_sums(*args, None, None, 0, [slice(0, 30)])
+    np.testing.assert_array_equal(with_windows, numpy_sums(*args, None, None, 0, []))
+    assert with_windows[SUMS.index("n_est")] == 0.0
+    half = numpy_sums(*args, c["z2"], None, 0, [slice(0, 30)])  # no true value: no estimate
+    np.testing.assert_array_equal(half, with_windows)
+
+
+def test_the_kernel_is_built_wherever_there_is_a_compiler():
+    """The NumPy path is the fallback, not the default: with a C compiler the kernel loads
+    (a broken loader would silently skip every kernel test above)."""
+    from dmeda_ctrl.models.compiled import _compiler
+
+    if _compiler() is None:
+        pytest.skip("no C compiler")
+    fun = sums_kernel()
+    assert fun is not None and fun.restype is ctypes.c_int
+    acc = MetricsAccumulator(3.0, native=True)
+    c = _chunk(np.random.default_rng(6), 20)
+    acc.add(c["t"], c["states"], c["refs"], c["errors"])
+    assert acc.result().position_error_max > 0
+
+
+def test_a_library_that_cannot_be_loaded_warns_and_the_metrics_run_in_numpy(monkeypatch, tmp_path):
+    monkeypatch.setattr(chunk_sums, "_KERNEL", [])
+    monkeypatch.setattr(chunk_sums, "compile_source", lambda *a, **k: (tmp_path / "missing.so", True))
+    with pytest.warns(RuntimeWarning, match="chunk sums: cannot load .*the metrics run in NumPy"):
+        assert sums_kernel() is None
 
 
 @needs_kernel
