@@ -132,3 +132,93 @@ def test_chunked_accumulation_equals_the_whole_series_metrics(native):
                   "steady_position_error_rms", "steady_lateral_error_max", "position_error_rms",
                   "command_velocity_error_rms", "command_angular_velocity_error_rms"):  # fmt: skip
         assert getattr(got, field) == pytest.approx(getattr(ref, field), rel=1e-12), field
+
+
+def _frame_errors(s: dict) -> np.ndarray:
+    x, r = s["states"], s["refs"]
+    dx, dy, th = r[:, 0] - x[:, 0], r[:, 1] - x[:, 1], x[:, 2]
+    return np.column_stack(
+        [
+            np.cos(th) * dx + np.sin(th) * dy,
+            -np.sin(th) * dx + np.cos(th) * dy,
+            np.angle(np.exp(1j * (r[:, 2] - th))),
+        ]
+    )
+
+
+@pytest.mark.parametrize("native", [False, None])
+def test_empty_and_one_sample_chunks_are_samples_like_any_other(native):
+    """Chunks of 0 and 1 samples among longer ones change nothing (an empty chunk used to be
+    skipped, and a one-sample chunk must not be)."""
+    s = _signals(40, seed=5)
+    s["errors"] = _frame_errors(s)
+    whole = MetricsAccumulator(0.25, settle_time=0.1, native=native)
+    whole.add(s["t"], s["states"], s["refs"], s["errors"], commands=s["commands"])
+    parts = MetricsAccumulator(0.25, settle_time=0.1, native=native)
+    for lo, hi in ((0, 0), (0, 1), (1, 1), (1, 2), (2, 20), (20, 21), (21, 40), (40, 40)):
+        part = slice(lo, hi)
+        parts.add(*(s[k][part] for k in ("t", "states", "refs", "errors")), commands=s["commands"][part])
+    a, b = whole.result(), parts.result()
+    for field, value in vars(a).items():
+        if value is None:
+            assert getattr(b, field) is None, field
+        else:
+            assert getattr(b, field) == pytest.approx(value, rel=1e-12, nan_ok=True), field
+
+
+def test_an_estimate_without_its_true_value_gives_no_estimation_metrics():
+    s = _signals(30)
+    acc = MetricsAccumulator(0.25)
+    acc.add(s["t"], s["states"], s["refs"], s["errors"], s["z2"], None)
+    assert acc.result().disturbance_estimate_error_max is None
+
+
+def test_no_steady_samples_give_nan_steady_metrics_as_the_whole_series_does():
+    s = _signals(20, seed=6)
+    s["errors"] = _frame_errors(s)
+    acc = MetricsAccumulator(0.25, settle_time=5.0)
+    acc.add(s["t"], s["states"], s["refs"], s["errors"])
+    got, ref = acc.result(), tracking_metrics(s["t"], s["states"], s["refs"], settle_time=5.0)
+    for field in ("steady_lateral_error_max", "steady_position_error_max", "steady_position_error_rms"):
+        assert math.isnan(getattr(got, field)) and math.isnan(getattr(ref, field)), field
+
+
+@pytest.mark.parametrize("e0", [-0.25, 0.25])
+def test_an_initial_error_equal_to_the_tolerance_defines_no_overshoot(e0):
+    """The overshoot needs |e_y(t0)| strictly above ``lateral_tolerance``, as in
+    ``tracking_metrics``: at exactly the tolerance it is 0."""
+    s = _signals(10, seed=7)
+    x, r = s["states"], s["refs"]
+    x[:, 2] = 0.0  # heading 0: e_y is the y difference
+    r[:, 1] = x[:, 1] + np.linspace(e0, -3 * e0, 10)  # crosses zero: a large swing
+    s["errors"] = _frame_errors(s)
+    assert s["errors"][0, 1] == e0
+    acc = MetricsAccumulator(0.25, lateral_tolerance=0.25)
+    acc.add(s["t"], s["states"], s["refs"], s["errors"])
+    ref = tracking_metrics(s["t"], s["states"], s["refs"], lateral_tolerance=0.25)
+    assert acc.result().overshoot_percent == ref.overshoot_percent == 0.0
+    acc = MetricsAccumulator(0.25, lateral_tolerance=0.2)
+    acc.add(s["t"], s["states"], s["refs"], s["errors"])
+    assert acc.result().overshoot_percent == pytest.approx(300.0)  # swing 3·|e0| past zero
+
+
+def test_a_result_needs_a_sample():
+    with pytest.raises(AnalysisError, match="tracking metrics need at least one sample"):
+        MetricsAccumulator(0.0).result()
+    s = _signals(1)
+    acc = MetricsAccumulator(0.25)
+    acc.add(s["t"], s["states"], s["refs"], s["errors"])
+    assert acc.result().position_error_max == pytest.approx(math.hypot(*s["errors"][0, :2]))
+
+
+@pytest.mark.parametrize(("native", "used"), [(True, True), (None, True), (False, False)])
+def test_the_native_option_decides_who_reduces_the_chunks(monkeypatch, native, used):
+    if run_metrics.sums_kernel() is None:
+        pytest.skip("no C compiler")
+    calls = []
+    real = run_metrics.native_sums
+    monkeypatch.setattr(run_metrics, "native_sums", lambda *a: calls.append(1) or real(*a))
+    s = _signals(12)
+    acc = MetricsAccumulator(0.25, native=native)
+    acc.add(s["t"], s["states"], s["refs"], s["errors"])
+    assert bool(calls) is used
