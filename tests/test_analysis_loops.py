@@ -138,7 +138,11 @@ def test_split_double_integrator_is_not_an_rhp_pole():
     """The issue's case: L_v has a double pole at 0 that rounding splits to about ±1e-6.
 
     The naive count (real part > 1e-9) says 1; the loop has none (closed-form denominator
-    s²(s + β1)); python-control's Nyquist count of the paper loop agrees (N = 0, Z = 0).
+    s²(s + β1)).  The argument principle on the realisation gives N = 0, and python-control's
+    Nyquist count of the closed form with the paper gains agrees (N = 0, Z = 0).  Not
+    python-control's count of the rounded realisation: where the split pair lands (±3.6e-7 on
+    the real axis, or 2.8e-16 ± 8.5e-8j) depends on the machine's LAPACK, and with the pair
+    python-control's contour gives -2 on some machines.
     """
     import warnings
 
@@ -147,9 +151,14 @@ def test_split_double_integrator_is_not_an_rhp_pole():
         ev = np.linalg.eigvals(c.L.A)
         assert np.sort(np.abs(ev))[1] < 1e-5  # the double pole at 0, split by rounding
         assert c.open_loop_rhp_poles == 0
+        assert _clockwise_encirclements(c.L) == 0
+    g = ESOGains.paper()
+    exact = analytic_velocity_loop(100.0, g.beta1, g.beta2)  # paper K_f = 100
+    w = np.logspace(-1, 4, 50)
+    np.testing.assert_allclose(c.L(1j * w), exact(1j * w), rtol=1e-9)  # the same loop
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # python-control's own P counts the split pole
-        assert control.nyquist_response(c.L).count == 0  # paper gains
+        warnings.simplefilter("ignore")
+        assert control.nyquist_response(exact).count == 0
 
 
 @pytest.mark.parametrize("kf, beta1, beta2", [(100.0, 160.0, 110.0), (100.0, 40.0, 400.0), (3.0, 2e3, 1e6)])

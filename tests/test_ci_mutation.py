@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.machinery
 import importlib.util
+import os
 import shutil
 import subprocess
 import sys
@@ -11,12 +12,18 @@ from pathlib import Path
 
 import pytest
 
-RUNNER = Path(__file__).resolve().parents[1] / ".ci" / "mutation"
+#: The runner is in the source checkout: beside these tests, or (``.ci/test`` runs a copy of
+#: the tests outside the checkout) in ``$DMEDA_SOURCE_ROOT``.
+RUNNER = Path(os.environ.get("DMEDA_SOURCE_ROOT") or Path(__file__).resolve().parents[1]) / ".ci" / "mutation"
 
 pytestmark = pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
 
 
 def _runner():
+    if not RUNNER.is_file():  # an installed wheel's tests without the checkout
+        if os.environ.get("CI"):
+            pytest.fail(f"{RUNNER} not found (set DMEDA_SOURCE_ROOT to the checkout)")
+        pytest.skip(f"needs the source checkout's .ci/mutation ({RUNNER} not found)")
     loader = importlib.machinery.SourceFileLoader("ci_mutation", str(RUNNER))
     spec = importlib.util.spec_from_loader("ci_mutation", loader)
     module = importlib.util.module_from_spec(spec)
