@@ -128,7 +128,7 @@ def estimation_mask(
         True where a sample counts.
     """
     t = _series("t", t)
-    if edge_window < 0 or startup_window < 0:
+    if not (edge_window >= 0 and startup_window >= 0):  # NaN too
         raise AnalysisError("edge_window and startup_window must be >= 0")
     keep = np.ones(t.size, dtype=bool)
     if t.size:
@@ -146,13 +146,15 @@ def overshoot_percent(e_y: ArrayLike, tolerance: float = 1e-6) -> float:
     e_y : array_like (N,)
         Lateral error samples [m], ``e_y[0]`` the initial offset.
     tolerance : float
-        Minimum ``|e_y[0]|`` [m] for an overshoot to be defined (else 0).
+        Minimum ``|e_y[0]|`` [m] for an overshoot to be defined (else 0); >= 0.
 
     Returns
     -------
     float
         ``100 · max(0, max_t(−sign(e0) e_y(t))) / |e0|``.
     """
+    if not tolerance >= 0:  # a negative one would define an overshoot of e0 = 0 (0/0)
+        raise AnalysisError(f"lateral_tolerance must be >= 0, got {tolerance}")
     e_y = np.asarray(e_y, dtype=float).ravel()
     if e_y.size == 0 or not abs(e_y[0]) > tolerance:
         return 0.0
@@ -259,7 +261,7 @@ def _sample_times(t: ArrayLike, settle_time: float) -> np.ndarray:
         raise AnalysisError("tracking metrics need at least one sample")
     if np.any(np.diff(times) < 0):
         raise AnalysisError("sample times must be non-decreasing")
-    if settle_time < 0:
+    if not settle_time >= 0:  # NaN too
         raise AnalysisError(f"settle_time must be >= 0, got {settle_time}")
     return times
 
@@ -297,7 +299,7 @@ def tracking_metrics(
     settle_time, edge_window, startup_window : float
         Windows of the steady-state and estimation metrics [s].
     lateral_tolerance : float
-        Minimum |e_y(t0)| [m] for an overshoot to be defined.
+        Minimum |e_y(t0)| [m] for an overshoot to be defined (>= 0).
 
     Returns
     -------
@@ -306,7 +308,8 @@ def tracking_metrics(
     Raises
     ------
     AnalysisError
-        Inconsistent shapes, fewer than 1 sample, only one of z2/xt, negative windows.
+        Inconsistent shapes, fewer than 1 sample, only one of z2/xt, negative or NaN windows
+        or lateral tolerance.
     """
     t = _sample_times(t, settle_time)
     st = _columns("states", states, t.size, 5)

@@ -77,7 +77,7 @@ class MetricsAccumulator:
     settle_time, edge_window, startup_window : float
         Windows of the steady-state and estimation metrics [s].
     lateral_tolerance : float
-        Minimum |e_y(t0)| [m] for an overshoot to be defined.
+        Minimum |e_y(t0)| [m] for an overshoot to be defined (>= 0).
     native : bool, optional
         Reduce each chunk with the compiled kernel of :mod:`.chunk_sums` (True: required,
         :class:`~dmeda_ctrl.errors.AnalysisError` if it cannot be built), with NumPy (False),
@@ -94,8 +94,10 @@ class MetricsAccumulator:
         lateral_tolerance: float = 1e-6,
         native: bool | None = None,
     ) -> None:
-        if edge_window < 0 or startup_window < 0 or settle_time < 0:
+        if not (edge_window >= 0 and startup_window >= 0 and settle_time >= 0):  # NaN too
             raise AnalysisError("settle_time, edge_window and startup_window must be >= 0")
+        if not lateral_tolerance >= 0:
+            raise AnalysisError(f"lateral_tolerance must be >= 0, got {lateral_tolerance}")
         self.t0 = float(t0)
         self.edges = tuple(float(e) for e in edges)
         self.settle_time = float(settle_time)

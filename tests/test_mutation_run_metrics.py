@@ -33,20 +33,22 @@ def test_a_merge_of_no_samples_changes_nothing_and_a_nan_peak_sticks():
 
 
 def test_the_steady_state_starts_at_the_first_sample_the_boolean_test_accepts():
-    """``t − origin >= offset`` and ``t >= origin + offset`` disagree for about a quarter of
+    """``t − origin >= offset`` and ``t >= origin + offset`` disagree for about a third of
     (origin, offset) pairs at the rounding boundary, in both directions: the start must be
-    the boolean test's, sample for sample (5 samples 1 ulp apart around origin + offset)."""
+    the boolean test's, sample for sample (5 samples 1 ulp apart around origin + offset, the
+    first 2 or 1 ulp below it)."""
     rng = np.random.default_rng(0)
     disagreements = 0
     for _ in range(3000):
         origin, offset = float(rng.uniform(-10, 10)), float(rng.uniform(0, 10))
         c = origin + offset
-        t = c + np.arange(-2, 3) * np.spacing(c)
-        mask = (t - origin) >= offset
-        exact = int(np.argmax(mask)) if mask.any() else t.size
-        disagreements += exact != int(np.searchsorted(t, c))
-        assert run_metrics._steady_start(t, origin, offset) == exact
-    assert disagreements > 300
+        for first in (-2, -1):  # also a chunk whose first sample is 1 ulp below c
+            t = c + np.arange(first, first + 5) * abs(np.spacing(c))  # increasing also for c < 0
+            mask = (t - origin) >= offset
+            exact = int(np.argmax(mask)) if mask.any() else t.size
+            disagreements += exact != int(np.searchsorted(t, c))
+            assert run_metrics._steady_start(t, origin, offset) == exact
+    assert disagreements > 600
     t = np.array([0.0, 1.0, 2.0])
     assert run_metrics._steady_start(t, 0.0, 5.0) == 3  # never: no steady samples
     assert run_metrics._steady_start(t, 0.0, 0.0) == 0
@@ -200,6 +202,38 @@ def test_an_initial_error_equal_to_the_tolerance_defines_no_overshoot(e0):
     acc = MetricsAccumulator(0.25, lateral_tolerance=0.2)
     acc.add(s["t"], s["states"], s["refs"], s["errors"])
     assert acc.result().overshoot_percent == pytest.approx(300.0)  # swing 3·|e0| past zero
+
+
+def test_a_zero_tolerance_and_a_zero_initial_error_define_no_overshoot():
+    """``lateral_tolerance = 0`` is allowed; e_y(t0) = 0 is then not above it (no 0/0)."""
+    s = _signals(10, seed=8)
+    x, r = s["states"], s["refs"]
+    x[:, 2] = 0.0
+    r[:, 1] = x[:, 1] + np.linspace(0.0, 0.3, 10)
+    s["errors"] = _frame_errors(s)
+    assert s["errors"][0, 1] == 0.0
+    acc = MetricsAccumulator(0.25, lateral_tolerance=0.0)
+    acc.add(s["t"], s["states"], s["refs"], s["errors"])
+    ref = tracking_metrics(s["t"], s["states"], s["refs"], lateral_tolerance=0.0)
+    assert acc.result().overshoot_percent == ref.overshoot_percent == 0.0
+
+
+@pytest.mark.parametrize("tolerance", [-1e-6, math.nan])
+def test_a_negative_or_nan_tolerance_is_refused_by_both_paths(tolerance):
+    s = _signals(5)
+    with pytest.raises(AnalysisError, match="lateral_tolerance must be >= 0, got"):
+        MetricsAccumulator(0.25, lateral_tolerance=tolerance)
+    with pytest.raises(AnalysisError, match="lateral_tolerance must be >= 0, got"):
+        tracking_metrics(s["t"], s["states"], s["refs"], lateral_tolerance=tolerance)
+
+
+@pytest.mark.parametrize("name", ["settle_time", "edge_window", "startup_window"])
+def test_a_nan_window_is_refused_by_both_paths(name):
+    s = _signals(5)
+    with pytest.raises(AnalysisError, match="must be >= 0"):
+        MetricsAccumulator(0.25, **{name: math.nan})
+    with pytest.raises(AnalysisError, match="must be >= 0"):
+        tracking_metrics(s["t"], s["states"], s["refs"], s["z2"], s["xt"], **{name: math.nan})
 
 
 def test_a_result_needs_a_sample():
