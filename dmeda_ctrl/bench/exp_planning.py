@@ -233,7 +233,7 @@ def _speed_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
     if "track_wall_s" in data:
         rows.append(
             row(
-                f"dmeda track {data['track_duration_s']:g} s end to end (fresh process)",
+                f"dmeda track {data['track_duration_s']:g} s end to end (fresh process, bytecode cached as installed)",
                 data["track_wall_s"],
                 data["track_duration_s"],
                 f"{data['track_inside_s']:.3g} s inside run()",
