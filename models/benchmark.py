@@ -311,8 +311,9 @@ def _simulation_times(loop: Any, duration: float, dt: float, repeats: int) -> di
     }
 
 
-def _track_times(duration: float) -> dict[str, Any]:
-    """``dmeda track`` in fresh processes: the long run and the start-up alone (0.1 s).
+def _track_times(duration: float, repeats: int = 3) -> dict[str, Any]:
+    """``dmeda track`` in fresh processes: the long run and the start-up alone (0.1 s), each
+    the fastest of *repeats* processes (one process's start-up varies by 2x here).
 
     The processes find their modules' bytecode cached, as in an installation (pip compiles
     it on install), also where ``PYTHONDONTWRITEBYTECODE`` is set: the cache goes to a
@@ -323,7 +324,7 @@ def _track_times(duration: float) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="dmeda_pycache_") as prefix:
         env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
         env["PYTHONPYCACHEPREFIX"] = prefix
-        runs = (("track_warmup", 0.1), ("track", duration), ("track_startup", 0.1))
+        runs = [("track_warmup", 0.1)] + [("track", duration), ("track_startup", 0.1)] * repeats
         for key, length in runs:
             cmd = [sys.executable, "-m", "dmeda_ctrl", "track", "--duration", f"{length:g}", "--json"]
             start = time.perf_counter()
@@ -332,8 +333,9 @@ def _track_times(duration: float) -> dict[str, Any]:
             if proc.returncode != 0:
                 out[f"{key}_error"] = proc.stderr.strip().splitlines()[-1:] or ["failed"]
                 continue
-            out[f"{key}_wall_s"] = wall
-            out[f"{key}_inside_s"] = json.loads(proc.stdout)["wall_time_s"]
+            if wall < out.get(f"{key}_wall_s", math.inf):
+                out[f"{key}_wall_s"] = wall
+                out[f"{key}_inside_s"] = json.loads(proc.stdout)["wall_time_s"]
     if "track_wall_s" in out:
         out["track_realtime_factor"] = duration / out["track_wall_s"]
         out["track_goal_met"] = bool(out["track_realtime_factor"] >= 2000.0)
@@ -478,7 +480,7 @@ def speed_benchmark(
         "monitor_le_5pct": bool(sim["monitor_share"] <= 0.05),
     }
     if track_duration > 0:
-        out.update(_track_times(60.0 if quick else track_duration))
+        out.update(_track_times(60.0 if quick else track_duration, repeats=1 if quick else 3))
         _track_bound(out)
     if batch_runs > 0:
         out.update(_batch_times(loop, duration, dt, 4 if quick else batch_runs))

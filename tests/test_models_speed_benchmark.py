@@ -47,10 +47,10 @@ def test_track_runs_find_their_bytecode_cached_without_writing_beside_the_source
 
     monkeypatch.setenv("PYTHONDONTWRITEBYTECODE", "1")
     monkeypatch.setattr(benchmark.subprocess, "run", spy)
-    out = benchmark._track_times(0.2)
+    out = benchmark._track_times(0.2, repeats=2)
     assert not [k for k in out if k.endswith("_error")], out
     assert out["track_duration_s"] == 0.2 and out["track_inside_s"] > 0 and out["track_startup_wall_s"] > 0
-    assert len(seen) == 3  # the untimed first run fills the cache
+    assert len(seen) == 5  # the untimed first run fills the cache, then 2 x (long, start-up)
     assert all("PYTHONDONTWRITEBYTECODE" not in env for env in seen)
     assert len({env["PYTHONPYCACHEPREFIX"] for env in seen}) == 1
     assert not Path(seen[0]["PYTHONPYCACHEPREFIX"]).exists()  # removed afterwards
