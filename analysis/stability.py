@@ -259,7 +259,7 @@ def stability(model: Any, tol: float = 1e-9, lyapunov: bool = True) -> Stability
     else:
         verdict = "unstable"
     osc = np.abs(ev.imag) > scale
-    min_damping = float(zeta[osc].min()) if np.any(osc) else 1.0
+    min_damping = float(zeta[osc].min()) + 0.0 if np.any(osc) else 1.0  # + 0.0: no "-0" for poles on the axis
     settle = 4.0 / abs(sa) if verdict == "stable" else math.inf
     if not lyapunov:
         lyap = None

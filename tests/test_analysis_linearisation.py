@@ -338,3 +338,14 @@ def test_stability_and_margins_on_the_cartpole_adrc_loop():
     assert rhp_pole_count([0.5, -2.0]) == 1
     with pytest.raises(AnalysisError, match="name one"):
         stability_margins(linearise(model))
+
+
+def test_poles_on_the_imaginary_axis_have_a_damping_of_plus_zero():
+    """ζ = −Re λ / |λ| is −0.0 for Re λ = 0: reported as 0 (``analyse kinematic`` printed
+    "min damping -0" for an undamped pair)."""
+    import math
+
+    st = stability(np.array([[0.0, 1.0], [-4.0, 0.0]]), lyapunov=False)
+    assert st.verdict == "marginal"
+    assert st.min_damping == 0.0 and math.copysign(1.0, st.min_damping) == 1.0
+    assert f"{st.min_damping:.4g}" == "0"
