@@ -88,12 +88,19 @@ def parse_distributions(specs: Sequence[str], loop: ClosedLoop | None = None) ->
 
 
 def _check_names(loop: ClosedLoop, dists: Mapping[str, Distribution]) -> None:
+    """Every name is a parameter of *loop*, and no ``scale`` multiplies a nominal value of 0
+    (it would vary nothing: every run would get 0)."""
     valid = list(loop.parameter_names)
-    for name in dists:
+    for name, dist in dists.items():
         if name not in valid:
             close = difflib.get_close_matches(name, valid, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise ConfigError(f"unknown parameter {name!r}{hint} valid: {', '.join(valid)}")
+        if dist.kind == "scale" and float(loop.p0[loop.parameters.index(name)]) == 0.0:
+            raise ConfigError(
+                f"{name}={dist}: the nominal {name} of this loop is 0, so a scale varies nothing; "
+                "give its values, e.g. uniform(low,high)"
+            )
 
 
 _LOOPS: dict[LoopSpec, ClosedLoop] = {}

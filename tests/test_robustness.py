@@ -54,6 +54,25 @@ def test_parameter_names_are_checked_with_did_you_mean():
         sample_parameters(loop, parse_distributions(SPECS), 4, "lhd", 0)
 
 
+def test_a_scale_of_a_zero_nominal_value_is_refused_everywhere():
+    """With ``--disturbance none`` the nominal disturbance amplitudes are 0: a scale would
+    give every run 0 (a study that varies nothing); a uniform on the same parameter works."""
+    loop = LoopSpec(disturbance="none").build()
+    match = r"^disturbance_x=scale\(0.8, 1.2\): the nominal disturbance_x of this loop is 0, so a scale varies nothing"
+    scale = {"disturbance_x": Distribution("scale", 0.8, 1.2)}
+    with pytest.raises(ConfigError, match=match):
+        parse_distributions(["disturbance_x=scale(0.8,1.2)"], loop)
+    with pytest.raises(ConfigError, match=match):
+        sample_parameters(loop, scale, 4, "lhs", 0)
+    with pytest.raises(ConfigError, match=match):
+        worst_case_search(LoopSpec(disturbance="none"), scale, evaluations=4, duration=0.1)
+    p = sample_parameters(loop, {"disturbance_x": Distribution("uniform", 1.0, 5.0)}, 4, "lhs", 0)
+    assert np.all(
+        (p[:, loop.parameters.index("disturbance_x")] > 1.0)
+        & (p[:, loop.parameters.index("disturbance_x")] < 5.0)
+    )
+
+
 def test_designs_follow_their_distributions():
     loop = closed_loop()
     dists = parse_distributions(SPECS, loop)
