@@ -8,6 +8,7 @@ look-ups and the validation failure path are exact unit tests (the last without 
 
 from __future__ import annotations
 
+import os
 import zipfile
 from pathlib import Path
 
@@ -386,3 +387,44 @@ def test_export_target_must_end_in_fmu(tmp_path, monkeypatch):
     assert not built and not list(tmp_path.iterdir())
     ok = export_spec(_spec(), tmp_path / "OSC.FMU")
     assert ok.path == tmp_path / "OSC.FMU" and ok.path.is_file() and len(built) == 1
+
+
+def test_a_build_folder_is_this_live_process_s_for_the_stale_folder_cleaner(tmp_path, monkeypatch):
+    """Every ``dmeda`` run first removes the ``dmeda_fmu_<pid>_*`` folders of dead processes.
+    The build folder carries the builder's own pid, so a run starting during a build (here:
+    the cleaner called in the middle of it) leaves it alone.  A random ``dmeda_fmu_*`` name
+    could read as a dead pid (``dmeda_fmu_12_ab3x``) and be removed under the compiler, which
+    a parallel test run hit as "ld returned 1 exit status"."""
+    from dmeda_ctrl.io import clean_stale_fmu_folders
+    from dmeda_ctrl.io.temporaries import _FMU_STALE
+
+    seen: list[str] = []
+    real = build.compile_library
+
+    def racing_compile(main: Path, output: Path) -> Path:
+        folder = main.parent.parent
+        seen.append(folder.name)
+        assert folder not in clean_stale_fmu_folders(folder.parent)
+        assert main.is_file()
+        return real(main, output)
+
+    monkeypatch.setattr(build, "compile_library", racing_compile)
+    ok = export_spec(_spec(), tmp_path / "osc.fmu", fmi=2, validate=False)
+    assert ok.path.is_file() and len(seen) == 1
+    match = _FMU_STALE.match(seen[0])
+    assert match is not None and int(match["pid"]) == os.getpid()
+
+
+def test_a_failed_link_names_the_linker_s_own_message(tmp_path):
+    """collect2's "ld returned 1 exit status" says nothing of the cause: the message carries
+    the linker's line before it (here: the output folder vanished, as the race above did)."""
+    good = tmp_path / "good.c"
+    good.write_text("int answer(void) { return 42; }\n")
+    with pytest.raises(
+        FMUError, match=r"failed \(exit 1\): .*gone/good\.so.*\(collect2: error: ld returned 1"
+    ):
+        build.compile_library(good, tmp_path / "gone" / "good.so")
+    assert build._first_error("a: warning\nb: error: the one\nc: error: later") == "b: error: the one"
+    assert build._first_error("collect2: error: ld returned 1 exit status") == (
+        "collect2: error: ld returned 1 exit status"
+    )

@@ -24,7 +24,7 @@ from typing import Any
 import casadi as ca
 
 from dmeda_ctrl.errors import FMUError, FMUInputError
-from dmeda_ctrl.io import atomic_path
+from dmeda_ctrl.io import FMU_TEMP_PREFIX, atomic_path
 from dmeda_ctrl.models.integrators import rk4_expr
 
 from .description import (
@@ -382,9 +382,22 @@ def compile_library(main: Path, output: Path) -> Path:
     except (OSError, subprocess.TimeoutExpired) as exc:
         raise FMUError(f"C compiler {cc} could not be run: {exc}") from exc
     if proc.returncode != 0:
-        first = next((ln for ln in proc.stderr.splitlines() if "error" in ln), proc.stderr.strip()[:300])
-        raise FMUError(f"C compiler {Path(cc).name} failed (exit {proc.returncode}): {first.strip()}")
+        raise FMUError(
+            f"C compiler {Path(cc).name} failed (exit {proc.returncode}): {_first_error(proc.stderr)}"
+        )
     return output
+
+
+def _first_error(stderr: str) -> str:
+    """The compiler's first error line; for a failed link, the linker's own message before
+    collect2's summary ("ld returned 1 exit status" says nothing of the cause)."""
+    lines = [ln.strip() for ln in stderr.splitlines() if ln.strip()]
+    for k, line in enumerate(lines):
+        if "error" in line:
+            if line.startswith("collect2:") and k > 0:
+                return f"{lines[k - 1]} ({line})"
+            return line
+    return stderr.strip()[:300]
 
 
 def _check_step(fixed_step: Any) -> float:
@@ -472,7 +485,10 @@ def _pack(
     import fmpy
 
     xml = model_description_xml(spec, fmi, interface, token, step)
-    with tempfile.TemporaryDirectory(prefix="dmeda_fmu_") as tmp:
+    # named dmeda_fmu_<pid>_* like the extraction folders: a run that starts meanwhile and
+    # cleans the folders of dead processes (io.clean_stale_fmu_folders) sees this one alive;
+    # a random name could read as another, dead, pid and be removed during the build
+    with tempfile.TemporaryDirectory(prefix=f"{FMU_TEMP_PREFIX}{os.getpid()}_build_") as tmp:
         src = Path(tmp) / "sources"
         main = generate_sources(spec, fmi, interface, src, token, step)
         lib = Path(tmp) / f"{spec.identifier}{fmpy.sharedLibraryExtension}"
