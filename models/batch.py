@@ -357,8 +357,9 @@ def simulate_batch(
     initial_offset : float
         Lateral initial offset [m] when *x0* is not given.
     seeds : int or sequence of int, optional
-        Measurement-noise seeds (only with ``loop.options.noise > 0``): one per run, or
-        one seed from which N run seeds are drawn.
+        Measurement-noise seeds (only with ``loop.options.noise > 0``; without noise every
+        run's seed is None): one per run, or one seed from which N run seeds, integers in
+        [0, 2**32), are drawn.
     trace_every : int
         Keep every *trace_every*-th sample of *trace_signals* (0: no traces).
     trace_signals : sequence of str
