@@ -487,3 +487,17 @@ def test_a_failing_rename_of_a_written_file_is_an_error_naming_it(tmp_path, monk
         with pytest.raises(OutputWriteError, match=rf"cannot write '.*{name}': Input/output error"):
             atomic_write_text(tmp_path / name, "new")
     assert (tmp_path / "b.txt").read_text() == "old" and not (tmp_path / "a.txt").exists()
+
+
+@pytest.mark.parametrize("tag", ["", "ssp_", "build_", "123_"])
+def test_fmu_temp_folders_are_read_back_as_this_live_process_s(tag, tmp_path):
+    """The one naming rule of FMU temporary folders is the one the stale-folder cleaner parses:
+    the pid it reads is this process's, whatever the tag, so a live folder is never removed."""
+    import tempfile
+
+    from dmeda_ctrl.io import clean_stale_fmu_folders, fmu_temp_prefix
+    from dmeda_ctrl.io.temporaries import _FMU_STALE
+
+    folder = Path(tempfile.mkdtemp(prefix=fmu_temp_prefix(tag), dir=tmp_path))
+    assert int(_FMU_STALE.match(folder.name)["pid"]) == os.getpid()
+    assert clean_stale_fmu_folders(tmp_path) == [] and folder.is_dir()

@@ -24,7 +24,7 @@ from typing import Any
 import casadi as ca
 
 from dmeda_ctrl.errors import FMUError, FMUInputError
-from dmeda_ctrl.io import FMU_TEMP_PREFIX, atomic_path
+from dmeda_ctrl.io import atomic_path, fmu_temp_prefix
 from dmeda_ctrl.models.integrators import rk4_expr
 
 from .description import (
@@ -485,10 +485,8 @@ def _pack(
     import fmpy
 
     xml = model_description_xml(spec, fmi, interface, token, step)
-    # named dmeda_fmu_<pid>_* like the extraction folders: a run that starts meanwhile and
-    # cleans the folders of dead processes (io.clean_stale_fmu_folders) sees this one alive;
-    # a random name could read as another, dead, pid and be removed during the build
-    with tempfile.TemporaryDirectory(prefix=f"{FMU_TEMP_PREFIX}{os.getpid()}_build_") as tmp:
+    # pid-named (io.fmu_temp_prefix): a run starting meanwhile sees this folder alive
+    with tempfile.TemporaryDirectory(prefix=fmu_temp_prefix("build_")) as tmp:
         src = Path(tmp) / "sources"
         main = generate_sources(spec, fmi, interface, src, token, step)
         lib = Path(tmp) / f"{spec.identifier}{fmpy.sharedLibraryExtension}"

@@ -34,6 +34,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any
 
 from dmeda_ctrl.errors import FMUInputError, LimitError
+from dmeda_ctrl.io import FMU_TEMP_PREFIX, fmu_temp_prefix
 from dmeda_ctrl.limits import check_limit
 
 __all__ = [
@@ -48,7 +49,7 @@ __all__ = [
 ]
 
 #: Prefix of extraction folders in the temp folder: ``dmeda_fmu_<pid>_``.
-TEMP_PREFIX = "dmeda_fmu_"
+TEMP_PREFIX = FMU_TEMP_PREFIX
 #: Members smaller than this are not subject to the compression-ratio limit (a small,
 #: highly compressible XML file is no bomb; its size counts towards ``fmu_bytes``).
 RATIO_MIN_BYTES = 1 << 20
@@ -259,7 +260,7 @@ def require_variables(handle: FMUHandle, names: Iterable[str]) -> None:
 
 def _extract(zf: zipfile.ZipFile, workdir: str | os.PathLike[str] | None) -> tuple[Path, Path]:
     """Extract all members (CRCs checked while reading) into a fresh folder; all or nothing."""
-    root = Path(tempfile.mkdtemp(prefix=f"{TEMP_PREFIX}{os.getpid()}_", dir=workdir))
+    root = Path(tempfile.mkdtemp(prefix=fmu_temp_prefix(), dir=workdir))
     try:
         partial = root / "partial"
         zf.extractall(partial)

@@ -25,9 +25,9 @@ from pathlib import Path
 from typing import Any
 
 from dmeda_ctrl.errors import FMUInputError, LimitError
-from dmeda_ctrl.io import read_bytes_file
+from dmeda_ctrl.io import fmu_temp_prefix, read_bytes_file
 
-from .reader import _DECODE_ERRORS, TEMP_PREFIX, check_archive_sizes, check_members
+from .reader import _DECODE_ERRORS, check_archive_sizes, check_members
 from .systemfile import SystemSpec
 
 __all__ = ["read_ssp", "read_ssd"]
@@ -193,7 +193,7 @@ def read_ssp(path: str | os.PathLike[str]) -> SystemSpec:
         return read_ssd(path)
     if not path.is_file():
         raise FMUInputError(f"SSP file not found: {path}")
-    root = Path(tempfile.mkdtemp(prefix=f"{TEMP_PREFIX}{os.getpid()}_ssp_"))
+    root = Path(tempfile.mkdtemp(prefix=fmu_temp_prefix("ssp_")))
     try:
         try:
             with zipfile.ZipFile(path) as zf:

@@ -44,7 +44,7 @@ from .files import OutputFiles, atomic_path, atomic_write_bytes, atomic_write_te
 from .folders import OUTPUT_MARKER, atomic_directory, check_output_directory, output_directory
 from .inputs import loads_json, read_bytes_file, read_json_file, read_text_file
 from .jsonio import JSON_SCHEMA, dumps_json, to_jsonable, versions
-from .temporaries import FMU_TEMP_PREFIX, clean_stale_fmu_folders, clean_stale_temporaries
+from .temporaries import FMU_TEMP_PREFIX, clean_stale_fmu_folders, clean_stale_temporaries, fmu_temp_prefix
 
 __all__ = [
     "read_bytes_file",
@@ -63,6 +63,7 @@ __all__ = [
     "clean_stale_temporaries",
     "clean_stale_fmu_folders",
     "FMU_TEMP_PREFIX",
+    "fmu_temp_prefix",
     "JSON_SCHEMA",
     "versions",
     "to_jsonable",

@@ -22,9 +22,9 @@ from pathlib import Path
 
 from ..errors import OutputPathError, OutputWriteError
 
-__all__ = ["FMU_TEMP_PREFIX", "clean_stale_temporaries", "clean_stale_fmu_folders"]
+__all__ = ["FMU_TEMP_PREFIX", "fmu_temp_prefix", "clean_stale_temporaries", "clean_stale_fmu_folders"]
 
-#: Prefix of FMU extraction folders in the temporary directory: ``dmeda_fmu_<pid>_...``.
+#: Prefix of FMU temporary folders (extraction, SSP, build): ``dmeda_fmu_<pid>_...``.
 FMU_TEMP_PREFIX = "dmeda_fmu_"
 
 _PathLike = str | os.PathLike[str]
@@ -111,6 +111,26 @@ def clean_stale_temporaries(folder: _PathLike) -> list[Path]:
         _remove(path)
         handled.append(path)
     return handled
+
+
+def fmu_temp_prefix(tag: str = "") -> str:
+    """The ``tempfile`` prefix of an FMU temporary folder of this process:
+    ``dmeda_fmu_<pid>_<tag>``.
+
+    :func:`clean_stale_fmu_folders` removes such folders only once their process has ended,
+    so every FMU temporary folder must be named by this prefix (a name it could read as
+    another, dead, process's would be removed while still in use).
+
+    Parameters
+    ----------
+    tag : str
+        What the folder is for (``"ssp_"``, ``"build_"``; empty for an extraction).
+
+    Returns
+    -------
+    str
+    """
+    return f"{FMU_TEMP_PREFIX}{os.getpid()}_{tag}"
 
 
 def clean_stale_fmu_folders(folder: _PathLike | None = None) -> list[Path]:
