@@ -116,25 +116,49 @@ def test_bad_batch_input(parameters, kwargs, error, match):
         simulate_batch(loop, parameters, kwargs.pop("duration", 1.0), **kwargs)
 
 
-def test_a_failing_worker_stops_the_others(monkeypatch):
-    """An exception in one worker (or Ctrl-C in the caller) reaches the caller, and the other
-    workers take no new group: 10 groups, the first fails, at most 3 are started."""
+def _slow_groups(monkeypatch, fail_at):
+    """Replace the group runner: 0.2 s per group, *fail_at* raises; returns the started groups."""
     from dmeda_ctrl.models import batch as batch_module
 
     started: list[list[int]] = []
 
     def fake_group(loop, sim, group, index, params, n_steps, settings):
         started.append(index)
-        if index == [0]:
+        if index == fail_at:
             raise MemoryError("worker failed")
         time.sleep(0.2)
         return []
 
     monkeypatch.setattr(batch_module, "_run_group", fake_group)
+    return started
+
+
+@pytest.mark.parametrize(("fail_at", "most"), [([0], 3), ([1], 4)])
+def test_a_failing_worker_stops_the_others(monkeypatch, fail_at, most):
+    """An exception in one worker reaches the caller, and the other workers take no new
+    group: 10 groups, the first (or the second, run by the second worker: the caller sets the
+    stop before it collects the workers in order, so the busy first one stops too) fails."""
+    started = _slow_groups(monkeypatch, fail_at)
     loop = closed_loop(reference="line")
     with pytest.raises(MemoryError, match="worker failed"):
         simulate_batch(loop, np.tile(loop.p0, (10, 1)), 1.0, threads=2, runs_per_call=1)
-    assert [0] in started and len(started) <= 3, started
+    assert fail_at in started and len(started) <= most, started
+
+
+def test_an_interrupt_while_waiting_stops_the_workers(monkeypatch):
+    """Ctrl-C (here raised by the wait itself) stops both workers after their current group."""
+    from dmeda_ctrl.models import batch as batch_module
+
+    started = _slow_groups(monkeypatch, fail_at=None)
+
+    def interrupted(futures, return_when):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(batch_module, "wait", interrupted)
+    loop = closed_loop(reference="line")
+    with pytest.raises(KeyboardInterrupt):
+        simulate_batch(loop, np.tile(loop.p0, (10, 1)), 1.0, threads=2, runs_per_call=1)
+    assert len(started) <= 4, started
 
 
 def test_batch_limits(monkeypatch):

@@ -3,7 +3,8 @@
 Written for the mutation run of ``models/batch.py`` (``.ci/mutation``): every traceable
 signal against ``simulate``'s series (also with a decimation that does not divide the chunk),
 a divergence the monitor finds in the middle of a run, the parameter and seed rules, the
-groups and threads a batch chooses, the result's rows and its metric lookup.
+groups and threads a batch chooses, the result's rows and its metric lookup (the workers'
+stop on a failure or an interrupt is in ``test_models_batch.py``).
 """
 
 from __future__ import annotations
@@ -178,45 +179,6 @@ def test_rows_and_metric_lookup(line):
         out.metric("position_error_mx")
     with pytest.raises(ModelError, match=r"^unknown metric 'zzz' valid: "):
         out.metric("zzz")
-
-
-def _slow_groups(monkeypatch, fail_at):
-    """Replace the group runner: 0.2 s per group, *fail_at* raises; returns the started groups."""
-    import time
-
-    started: list[list[int]] = []
-
-    def fake_group(loop, sim, group, index, params, n_steps, settings):
-        started.append(index)
-        if index == fail_at:
-            raise MemoryError("worker failed")
-        time.sleep(0.2)
-        return []
-
-    monkeypatch.setattr(batch_module, "_run_group", fake_group)
-    return started
-
-
-def test_a_failure_in_the_second_worker_stops_the_first_too(line, monkeypatch):
-    """The caller waits for the first failure, then sets the stop before it collects the
-    workers in order: the first worker, still busy, takes no new group (10 groups)."""
-    started = _slow_groups(monkeypatch, fail_at=[1])
-    with pytest.raises(MemoryError, match="worker failed"):
-        simulate_batch(line, np.tile(line.p0, (10, 1)), 1.0, threads=2, runs_per_call=1)
-    assert [1] in started and len(started) <= 4, started
-
-
-def test_an_interrupt_while_waiting_stops_the_workers(line, monkeypatch):
-    """Ctrl-C (here raised by the wait itself) stops both workers after their current group."""
-    started = _slow_groups(monkeypatch, fail_at=None)
-
-    def interrupted(futures, return_when):
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(batch_module, "wait", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        simulate_batch(line, np.tile(line.p0, (10, 1)), 1.0, threads=2, runs_per_call=1)
-    assert len(started) <= 4, started
 
 
 def test_defaults_keep_no_traces_and_the_meta_states_the_run(line):
