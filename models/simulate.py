@@ -200,16 +200,16 @@ def _simulate_fixed(
     # without the monitor, a chunk whose state sums are finite has only finite states (a NaN
     # or ±inf sample makes its sum non-finite); the others are scanned after the run
     suspect: list[slice] = []
-    done = [0]
+    done = 0  # samples of the chunks before this one
 
     def on_chunk(chunk_times: np.ndarray, rec: dict[str, np.ndarray], extremes: np.ndarray | None) -> None:
+        nonlocal done
         rows = sim.signals(rec)
-        k0 = done[0]
-        done[0] += chunk_times.size
+        k0, done = done, done + chunk_times.size
         if mon is not None:
             mon.check_chunk(chunk_times, rows["states"], rows.get("applied"), extremes)
         elif extremes is None or not np.isfinite(extremes[2]).all():
-            suspect.append(slice(k0, done[0]))
+            suspect.append(slice(k0, done))
         metrics.add(chunk_times, rows["states"], rows["ref"], rows["e"], rows["z2"], rows["xt"], rows["vc"])
 
     noise = (loop.options.noise, make_rng(seed)) if loop.options.noise > 0 else None
