@@ -94,6 +94,19 @@ def run_cli(*args: str, check: bool = False, timeout: float = 600) -> subprocess
     return proc
 
 
+def fd_jacobian(fun, x0, h=1e-6):
+    """Central-difference Jacobian of *fun* (array -> array) at *x0*, step *h*."""
+    import numpy as np
+
+    x0 = np.asarray(x0, dtype=float)
+    cols = []
+    for i in range(x0.size):
+        d = np.zeros_like(x0)
+        d[i] = h
+        cols.append((fun(x0 + d) - fun(x0 - d)) / (2 * h))
+    return np.column_stack(cols)
+
+
 @pytest.fixture
 def cli():
     """The :func:`run_cli` helper as a fixture."""

@@ -1,4 +1,4 @@
-"""ESO and kinematic controller: dynamics, poles, Jacobians, exact command derivative."""
+"""ESO (``models/eso.py``): dynamics, poles, Jacobians, the fal gain and the design."""
 
 from __future__ import annotations
 
@@ -7,22 +7,18 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import fd_jacobian
 
-from dmeda_ctrl.config import ESOGains, KinematicGains
-from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.models.eso import eso_error_poles, eso_model, fal
-from dmeda_ctrl.models.kinematic import kinematic_model, wrap_angle
-from dmeda_ctrl.models.reference import circle_reference
-
-
-def _fd_jacobian(fun, x0, h=1e-6):
-    x0 = np.asarray(x0, dtype=float)
-    cols = []
-    for i in range(x0.size):
-        d = np.zeros_like(x0)
-        d[i] = h
-        cols.append((fun(x0 + d) - fun(x0 - d)) / (2 * h))
-    return np.column_stack(cols)
+from dmeda_ctrl.errors import ConfigError, ModelError
+from dmeda_ctrl.models.eso import (
+    MAX_ESO_ORDER,
+    ESOGains,
+    design_eso,
+    eso_error_poles,
+    eso_model,
+    eso_rhs,
+    fal,
+)
 
 
 def test_fal_branches_and_linear_case():
@@ -92,7 +88,7 @@ def test_eso_jacobian_matches_finite_differences():
     z0, y0, u0 = rng.normal(size=4), rng.normal(size=2), rng.normal(size=2)
     z = ca.SX.sym("z", 4)
     jac = ca.Function("J", [z], [ca.jacobian(model.f(z, y0, u0), z)])
-    num = _fd_jacobian(lambda zz: np.asarray(model.f(zz, y0, u0)).ravel(), z0)
+    num = fd_jacobian(lambda zz: np.asarray(model.f(zz, y0, u0)).ravel(), z0)
     np.testing.assert_allclose(np.asarray(jac(z0)), num, rtol=1e-6, atol=1e-6)
 
 
@@ -105,81 +101,84 @@ def test_bad_eso_gains_raise():
         ESOGains.from_bandwidth(-1.0)
 
 
-def test_wrap_angle():
+# -- Written against the survivors of the mutation run of models/eso.py ----------------------------
+
+
+# --------------------------------------------------------------------------- ESO
+def test_fal_on_numbers_is_a_float_with_both_zones():
+    """fal(e) = |e|^α sign(e) outside the linear zone, e/δ^(1−α) inside, as Python floats.
+
+    Written against a mutation-run survivor of models/eso.py.
+    """
+    for e in (0.5, -0.5, 0.004, -0.004, 0.0):
+        got = fal(e, 0.5, 0.01)
+        assert type(got) is float
+        expected = math.copysign(abs(e) ** 0.5, e) if abs(e) > 0.01 else e / 0.01**0.5
+        assert got == pytest.approx(expected, rel=1e-15, abs=0.0)
+    assert fal(-0.3, 1.0, 0.01) == -0.3
+
+
+def test_eso_rhs_defaults_to_the_linear_observer_and_its_delta_is_0_01():
+    """ż against the two-channel formulas written out by hand (to 1e-12): linear by default,
+    and fal with δ = 0.01 when only α is given.
+
+    Written against a mutation-run survivor of models/eso.py.
+    """
+    z, y, u = [0.4, -0.2, 1.5, 0.3], [0.1, 0.05], [0.7, -0.4]
+    b1, b2 = 30.0, 200.0
+    e = [z[0] - y[0], z[1] - y[1]]
+    lin = [z[2] - b1 * e[0] + u[0], z[3] - b1 * e[1] + u[1], -b2 * e[0], -b2 * e[1]]
     np.testing.assert_allclose(
-        wrap_angle(np.array([3 * math.pi - 1e-9, -3.5 * math.pi, 0.2])),
-        [math.pi - 1e-9, 0.5 * math.pi, 0.2],
-        atol=1e-12,
+        np.asarray(ca.DM(eso_rhs(*map(ca.DM, (z, y, u)), b1, b2))).ravel(), lin, atol=1e-12
     )
-    kin = kinematic_model()
-    e = np.asarray(kin.errors([0, 0, 0.1], [0, 0, 0.1 + 4 * math.pi + 0.3, 0, 0, 0, 0])).ravel()
-    assert e[2] == pytest.approx(0.3, abs=1e-12)
+    nl = lin[:2] + [-b2 * fal(e[0], 0.5, 0.01), -b2 * fal(e[1], 0.5, 0.01)]
+    got = eso_rhs(*map(ca.DM, (z, y, u)), b1, b2, alpha=0.5)
+    np.testing.assert_allclose(np.asarray(ca.DM(got)).ravel(), nl, atol=1e-12)
 
 
-def test_symbolic_wrap_equals_the_numeric_one_and_has_slope_one():
-    """The CasADi wrap (a floor) against the NumPy one on (−π, π] (both ends, many turns, 1e-12)
-    and against atan2(sin a, cos a) away from the cut; its derivative is 1 (as the identity)."""
-    a = ca.SX.sym("a")
-    f = ca.Function("wrap", [a], [wrap_angle(a), ca.jacobian(wrap_angle(a), a)])
-    angles = np.concatenate(
-        [[-math.pi, math.pi, 3 * math.pi, -3 * math.pi, 0.0, -1e-12], np.linspace(-20.0, 20.0, 4001)]
-    )
-    got, slope = (np.asarray(v).ravel() for v in f(angles[None, :]))
-    np.testing.assert_allclose(got, wrap_angle(angles), rtol=0, atol=1e-12)
-    assert ((got > -math.pi) & (got <= math.pi)).all()
-    inside = np.abs(np.abs(got) - math.pi) > 1e-9
-    np.testing.assert_allclose(got[inside], np.arctan2(np.sin(angles), np.cos(angles))[inside], atol=1e-12)
-    np.testing.assert_array_equal(slope, 1.0)
+def test_eso_model_initial_state_and_argument_checks():
+    """Written against a mutation-run survivor of models/eso.py."""
+    model = eso_model()
+    assert model.n_states == 4
+    np.testing.assert_array_equal(model.x0(), np.zeros(4))
+    np.testing.assert_array_equal(model.x0((0.5, 0.1), (2.0, -1.0)), [0.5, 0.1, 2.0, -1.0])
+    with pytest.raises(TypeError, match="gains must be ESOGains, got tuple"):
+        eso_model((80.0, 1600.0))  # type: ignore[arg-type]
+    assert design_eso(MAX_ESO_ORDER, 1.0, bandwidth=2.0).order == MAX_ESO_ORDER == 8
+    with pytest.raises(ModelError, match="order"):
+        design_eso(MAX_ESO_ORDER + 1, 1.0, bandwidth=2.0)
 
 
-def test_kinematic_law_values_and_sign():
-    kin = kinematic_model(KinematicGains())
-    # robot 0.1 m to the right of a +x line reference: e_y > 0, turns left (ω_c > 0)
-    vc = kin.command([0.0, -0.1, 0.0], [0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0])
-    assert vc[0] == pytest.approx(0.5)
-    assert vc[1] == pytest.approx(0.5 * 50.0 * 0.1)
+def test_eso_design_initial_state_gains_and_conversion():
+    """x0 places y, its derivatives and f in their states; the order-2 design converts to
+    ESOGains (with the fal exponent of the last state) and nothing else does.
+
+    Written against a mutation-run survivor of models/eso.py.
+    """
+    d4 = design_eso(4, 2.0, bandwidth=3.0)
+    np.testing.assert_array_equal(d4.x0(), np.zeros(4))
+    extra = [0.1, 0.2, 9.9, 9.9, 9.9]  # only ẏ, ÿ have a state; the rest is ignored
+    np.testing.assert_array_equal(d4.x0(0.5, extra, disturbance=-1.5), [0.5, 0.1, 0.2, -1.5])
+    np.testing.assert_array_equal(d4.x0(0.5, [0.1]), [0.5, 0.1, 0.0, 0.0])
+    assert d4.gains == d4.beta == (12.0, 54.0, 108.0, 81.0)  # binomial: C(4, i) 3^i
+    with pytest.raises(ModelError, match="only an order-2 ESO"):
+        d4.to_gains()
+    d2 = design_eso(2, 1.0, bandwidth=10.0, nonlinear={"alpha": 0.7})
+    assert d2.to_gains() == ESOGains(beta1=20.0, beta2=100.0, alpha=0.7, delta=0.01)
+    with pytest.raises(ModelError, match="only an order-2 ESO"):
+        design_eso(2, 1.0, bandwidth=10.0, nonlinear={"alpha": [0.5, 0.5]}).to_gains()
 
 
-def test_kinematic_jacobians_match_finite_differences():
-    kin = kinematic_model()
-    rng = np.random.default_rng(1)
-    q0 = rng.normal(size=3)
-    r0 = np.concatenate([rng.normal(size=3), [0.6, 0.2, 0.1, -0.05]])
-    q, r = ca.SX.sym("q", 3), ca.SX.sym("r", 7)
-    jq = ca.Function("jq", [q, r], [ca.jacobian(kin.f(q, r), q)])
-    jr = ca.Function("jr", [q, r], [ca.jacobian(kin.f(q, r), r)])
-    num_q = _fd_jacobian(lambda qq: kin.command(qq, r0), q0)
-    num_r = _fd_jacobian(lambda rr: kin.command(q0, rr), r0)
-    np.testing.assert_allclose(np.asarray(jq(q0, r0)), num_q, rtol=1e-6, atol=1e-7)
-    np.testing.assert_allclose(np.asarray(jr(q0, r0)), num_r, rtol=1e-6, atol=1e-7)
+def test_nonlinear_eso_defaults_and_checks():
+    """nonlinear={} means α = 0.5 on the last state, δ = 0.01; α = 1 is allowed, 0 is not;
+    a non-mapping is refused.
 
-
-def _unicycle(q, v, w, h):
-    x, y, th = q
-    if abs(w) < 1e-12:
-        return np.array([x + v * h * math.cos(th), y + v * h * math.sin(th), th])
-    return np.array(
-        [
-            x + v / w * (math.sin(th + w * h) - math.sin(th)),
-            y - v / w * (math.cos(th + w * h) - math.cos(th)),
-            th + w * h,
-        ]
-    )
-
-
-def test_kinematic_rate_is_the_time_derivative_along_the_motion():
-    kin = kinematic_model()
-    ref = circle_reference(radius=2.0, speed=0.5)
-    rng = np.random.default_rng(2)
-    for _ in range(5):
-        t0 = rng.uniform(0, 20)
-        r0 = ref.evaluate(t0)
-        q0 = r0[:3] + rng.normal(scale=0.2, size=3)
-        v, w = rng.uniform(0.2, 0.8), rng.uniform(-0.5, 0.5)
-        h = 1e-5
-        num = (
-            kin.command(_unicycle(q0, v, w, h), ref.evaluate(t0 + h))
-            - kin.command(_unicycle(q0, v, w, -h), ref.evaluate(t0 - h))
-        ) / (2 * h)
-        exact = np.asarray(kin.rate(q0, [v, w], r0)).ravel()
-        np.testing.assert_allclose(exact, num, rtol=1e-6, atol=1e-7)
+    Written against a mutation-run survivor of models/eso.py.
+    """
+    d = design_eso(3, 1.0, bandwidth=5.0, nonlinear={})
+    assert d.alpha == (1.0, 1.0, 0.5) and d.delta == 0.01
+    assert design_eso(3, 1.0, bandwidth=5.0, nonlinear={"alpha": 1.0}).alpha == (1.0, 1.0, 1.0)
+    with pytest.raises(ModelError, match=r"in \(0, 1\], got 0.0"):
+        design_eso(3, 1.0, bandwidth=5.0, nonlinear={"alpha": 0.0})
+    with pytest.raises(ModelError, match="nonlinear must be a mapping with 'alpha' and 'delta', got float"):
+        design_eso(3, 1.0, bandwidth=5.0, nonlinear=0.5)  # type: ignore[arg-type]

@@ -10,7 +10,6 @@ import math
 import os
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 import pytest
 from scipy.optimize import brentq
@@ -29,11 +28,9 @@ from dmeda_ctrl.config import (
     default_config,
     load_config,
 )
-from dmeda_ctrl.errors import ConfigError, ModelError, OutputPathError, OutputWriteError
+from dmeda_ctrl.errors import ConfigError, OutputPathError, OutputWriteError
 from dmeda_ctrl.io import OutputFiles, atomic_path, atomic_write_bytes, atomic_write_text, check_output_file
-from dmeda_ctrl.models.eso import MAX_ESO_ORDER, ESOGains, design_eso, eso_model, eso_rhs, fal
-from dmeda_ctrl.models.kinematic import kinematic_model, reference_rate, wrap_angle
-from dmeda_ctrl.models.reference import circle_reference
+from dmeda_ctrl.models.eso import ESOGains
 
 MINUS_3DB = 10.0 ** (-3.0 / 20.0)
 
@@ -278,71 +275,6 @@ def test_disturbance_bandwidth_is_the_minus_3db_point(beta1, beta2):
     assert abs(beta2 / complex(beta2 - wb**2, beta1 * wb)) == pytest.approx(MINUS_3DB, rel=1e-9)
 
 
-# --------------------------------------------------------------------------- kinematic law
-def _wrap(a: float) -> float:
-    """(−π, π] by hand."""
-    w = math.fmod(a + math.pi, 2.0 * math.pi)
-    w = w + 2.0 * math.pi if w <= 0.0 else w
-    return w - math.pi
-
-
-def test_wrap_angle_maps_both_ends_to_pi():
-    """(−π, π]: −π and π (and their 2π shifts) give +π; just above −π stays."""
-    got = wrap_angle(np.array([-math.pi, math.pi, 3 * math.pi, -3 * math.pi, -math.pi + 1e-9]))
-    np.testing.assert_allclose(got, [math.pi] * 4 + [-math.pi + 1e-9], rtol=0, atol=1e-12)
-
-
-def test_tracking_errors_and_kanayama_law_match_a_hand_evaluation():
-    """Kills the sign and operator mutants of tracking_errors and kinematic_law, which the
-    Jacobian tests (CasADi vs finite differences of the same formula) cannot see: random
-    poses and references against the formulas written out here with math, to 1e-12.
-
-    e = R(θ)ᵀ (p_r − p), e_θ = wrap(θ_r − θ);  v_c = v_r cos e_θ + k_x e_x,
-    ω_c = ω_r + v_r (k_y e_y + k_θ sin e_θ), with distinct gains so swaps show.
-    """
-    kx, ky, kth = 1.3, 7.0, 2.2
-    kin = kinematic_model(KinematicGains(kx=kx, ky=ky, ktheta=kth))
-    rng = np.random.default_rng(5)
-    for _ in range(20):
-        x, y, th = rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-7, 7)
-        xr, yr, thr = rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-7, 7)
-        vr, wr = rng.uniform(-1, 1), rng.uniform(-1, 1)
-        ref = [xr, yr, thr, vr, wr, rng.normal(), rng.normal()]
-        c, s = math.cos(th), math.sin(th)
-        ex, ey = c * (xr - x) + s * (yr - y), -s * (xr - x) + c * (yr - y)
-        eth = _wrap(thr - th)
-        e = np.asarray(kin.errors([x, y, th], ref)).ravel()
-        np.testing.assert_allclose(e, [ex, ey, eth], rtol=0, atol=1e-12)
-        vc = kin.command([x, y, th], ref)
-        expected = [vr * math.cos(eth) + kx * ex, wr + vr * (ky * ey + kth * math.sin(eth))]
-        np.testing.assert_allclose(vc, expected, rtol=0, atol=1e-12)
-
-
-def test_reference_rate_is_the_derivative_of_a_consistent_reference():
-    """ṙef of a circle (a kinematically consistent reference) against central differences of
-    the sampled reference, h = 1e-5, to 1e-8; numeric (DM) input gives a DM with zeros in the
-    last two entries."""
-    ref = circle_reference(radius=1.5, speed=0.7)
-    h = 1e-5
-    for t in (0.3, 2.0, 5.5):
-        r0 = ref.evaluate(t)
-        rate = reference_rate(ca.DM(r0))
-        assert isinstance(rate, ca.DM) and rate.shape == (7, 1)
-        numeric = (ref.evaluate(t + h) - ref.evaluate(t - h)) / (2 * h)
-        np.testing.assert_allclose(np.asarray(rate).ravel()[:5], numeric[:5], rtol=0, atol=1e-8)
-        np.testing.assert_array_equal(np.asarray(rate).ravel()[5:], [0.0, 0.0])
-    sym = ca.SX.sym("r", 7)
-    f = ca.Function("rate", [sym], [reference_rate(sym)])
-    r = np.array([0.1, -0.2, 0.7, 0.5, -0.3, 0.25, 0.125])
-    expected = [0.5 * math.cos(0.7), 0.5 * math.sin(0.7), -0.3, 0.25, 0.125, 0.0, 0.0]
-    np.testing.assert_allclose(np.asarray(f(r)).ravel(), expected, rtol=0, atol=1e-15)
-
-
-def test_kinematic_model_refuses_other_gain_objects():
-    with pytest.raises(TypeError, match="gains must be KinematicGains, got dict"):
-        kinematic_model({"kx": 1.0})  # type: ignore[arg-type]
-
-
 # --------------------------------------------------------------------------- configuration
 PAPER_ROBOT = [20.0, 0.8, 0.04, 0.25, 2.1, 1.4, 2.0, 5.0, 3.3, 4.5, 0.01, 0.0]
 
@@ -422,70 +354,3 @@ def test_deeply_nested_toml_is_a_config_error(tmp_path):
     path.write_text("x = " + "[" * 50000 + "]" * 50000 + "\n")
     with pytest.raises(ConfigError, match="deep.toml: invalid TOML: nested too deeply"):
         load_config(path)
-
-
-# --------------------------------------------------------------------------- ESO
-def test_fal_on_numbers_is_a_float_with_both_zones():
-    """fal(e) = |e|^α sign(e) outside the linear zone, e/δ^(1−α) inside, as Python floats."""
-    for e in (0.5, -0.5, 0.004, -0.004, 0.0):
-        got = fal(e, 0.5, 0.01)
-        assert type(got) is float
-        expected = math.copysign(abs(e) ** 0.5, e) if abs(e) > 0.01 else e / 0.01**0.5
-        assert got == pytest.approx(expected, rel=1e-15, abs=0.0)
-    assert fal(-0.3, 1.0, 0.01) == -0.3
-
-
-def test_eso_rhs_defaults_to_the_linear_observer_and_its_delta_is_0_01():
-    """ż against the two-channel formulas written out by hand (to 1e-12): linear by default,
-    and fal with δ = 0.01 when only α is given."""
-    z, y, u = [0.4, -0.2, 1.5, 0.3], [0.1, 0.05], [0.7, -0.4]
-    b1, b2 = 30.0, 200.0
-    e = [z[0] - y[0], z[1] - y[1]]
-    lin = [z[2] - b1 * e[0] + u[0], z[3] - b1 * e[1] + u[1], -b2 * e[0], -b2 * e[1]]
-    np.testing.assert_allclose(
-        np.asarray(ca.DM(eso_rhs(*map(ca.DM, (z, y, u)), b1, b2))).ravel(), lin, atol=1e-12
-    )
-    nl = lin[:2] + [-b2 * fal(e[0], 0.5, 0.01), -b2 * fal(e[1], 0.5, 0.01)]
-    got = eso_rhs(*map(ca.DM, (z, y, u)), b1, b2, alpha=0.5)
-    np.testing.assert_allclose(np.asarray(ca.DM(got)).ravel(), nl, atol=1e-12)
-
-
-def test_eso_model_initial_state_and_argument_checks():
-    model = eso_model()
-    assert model.n_states == 4
-    np.testing.assert_array_equal(model.x0(), np.zeros(4))
-    np.testing.assert_array_equal(model.x0((0.5, 0.1), (2.0, -1.0)), [0.5, 0.1, 2.0, -1.0])
-    with pytest.raises(TypeError, match="gains must be ESOGains, got tuple"):
-        eso_model((80.0, 1600.0))  # type: ignore[arg-type]
-    assert design_eso(MAX_ESO_ORDER, 1.0, bandwidth=2.0).order == MAX_ESO_ORDER == 8
-    with pytest.raises(ModelError, match="order"):
-        design_eso(MAX_ESO_ORDER + 1, 1.0, bandwidth=2.0)
-
-
-def test_eso_design_initial_state_gains_and_conversion():
-    """x0 places y, its derivatives and f in their states; the order-2 design converts to
-    ESOGains (with the fal exponent of the last state) and nothing else does."""
-    d4 = design_eso(4, 2.0, bandwidth=3.0)
-    np.testing.assert_array_equal(d4.x0(), np.zeros(4))
-    extra = [0.1, 0.2, 9.9, 9.9, 9.9]  # only ẏ, ÿ have a state; the rest is ignored
-    np.testing.assert_array_equal(d4.x0(0.5, extra, disturbance=-1.5), [0.5, 0.1, 0.2, -1.5])
-    np.testing.assert_array_equal(d4.x0(0.5, [0.1]), [0.5, 0.1, 0.0, 0.0])
-    assert d4.gains == d4.beta == (12.0, 54.0, 108.0, 81.0)  # binomial: C(4, i) 3^i
-    with pytest.raises(ModelError, match="only an order-2 ESO"):
-        d4.to_gains()
-    d2 = design_eso(2, 1.0, bandwidth=10.0, nonlinear={"alpha": 0.7})
-    assert d2.to_gains() == ESOGains(beta1=20.0, beta2=100.0, alpha=0.7, delta=0.01)
-    with pytest.raises(ModelError, match="only an order-2 ESO"):
-        design_eso(2, 1.0, bandwidth=10.0, nonlinear={"alpha": [0.5, 0.5]}).to_gains()
-
-
-def test_nonlinear_eso_defaults_and_checks():
-    """nonlinear={} means α = 0.5 on the last state, δ = 0.01; α = 1 is allowed, 0 is not;
-    a non-mapping is refused."""
-    d = design_eso(3, 1.0, bandwidth=5.0, nonlinear={})
-    assert d.alpha == (1.0, 1.0, 0.5) and d.delta == 0.01
-    assert design_eso(3, 1.0, bandwidth=5.0, nonlinear={"alpha": 1.0}).alpha == (1.0, 1.0, 1.0)
-    with pytest.raises(ModelError, match=r"in \(0, 1\], got 0.0"):
-        design_eso(3, 1.0, bandwidth=5.0, nonlinear={"alpha": 0.0})
-    with pytest.raises(ModelError, match="nonlinear must be a mapping with 'alpha' and 'delta', got float"):
-        design_eso(3, 1.0, bandwidth=5.0, nonlinear=0.5)  # type: ignore[arg-type]

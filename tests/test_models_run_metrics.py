@@ -20,6 +20,7 @@ from dmeda_ctrl.models.run_metrics import MetricsAccumulator
 
 
 def test_a_merge_of_no_samples_changes_nothing_and_a_nan_peak_sticks():
+    """Written against a mutation-run survivor of models/run_metrics.py."""
     stat = run_metrics._Stat()
     stat.merge(math.nan, math.nan, 0)  # zero samples: whatever they report is not added
     assert stat.count == 0 and stat.squares == 0.0 and stat.peak == -math.inf
@@ -36,7 +37,10 @@ def test_the_steady_state_starts_at_the_first_sample_the_boolean_test_accepts():
     """``t − origin >= offset`` and ``t >= origin + offset`` disagree for about a third of
     (origin, offset) pairs at the rounding boundary, in both directions: the start must be
     the boolean test's, sample for sample (5 samples 1 ulp apart around origin + offset, the
-    first 2 or 1 ulp below it)."""
+    first 2 or 1 ulp below it).
+
+    Written against a mutation-run survivor of models/run_metrics.py.
+    """
     rng = np.random.default_rng(0)
     disagreements = 0
     for _ in range(3000):
@@ -56,6 +60,7 @@ def test_the_steady_state_starts_at_the_first_sample_the_boolean_test_accepts():
 
 @pytest.mark.parametrize("name", ["settle_time", "edge_window", "startup_window"])
 def test_negative_windows_are_refused_and_zero_ones_accepted(name):
+    """Written against a mutation-run survivor of models/run_metrics.py."""
     with pytest.raises(AnalysisError, match="settle_time, edge_window and startup_window must be >= 0"):
         MetricsAccumulator(0.0, **{name: -0.1})
     assert getattr(MetricsAccumulator(0.0, **{name: 0.0}), name) == 0.0
@@ -76,6 +81,7 @@ def _signals(n: int, seed: int = 1) -> dict:
 
 
 def test_optional_metrics_appear_only_with_their_signals():
+    """Written against a mutation-run survivor of models/run_metrics.py."""
     s = _signals(50)
     bare = MetricsAccumulator(0.25)
     bare.add(s["t"], s["states"], s["refs"], s["errors"])
@@ -91,7 +97,10 @@ def test_optional_metrics_appear_only_with_their_signals():
 @pytest.mark.parametrize("edges", [(), (0.4,), (0.3, 0.35, 0.9), (0.31, 0.2)])
 def test_estimation_windows_equal_the_boolean_mask(native, edges):
     """The estimation samples, chunk by chunk, are those outside [t0, t0 + startup) and every
-    [e, e + edge_window): |z2 − x_t| max and rms against the mask built sample by sample."""
+    [e, e + edge_window): |z2 − x_t| max and rms against the mask built sample by sample.
+
+    Written against a mutation-run survivor of models/run_metrics.py.
+    """
     s = _signals(120, seed=2)
     acc = MetricsAccumulator(0.25, edges, edge_window=0.07, startup_window=0.1, native=native)
     for lo in range(0, 120, 17):
@@ -111,7 +120,10 @@ def test_estimation_windows_equal_the_boolean_mask(native, edges):
 @pytest.mark.parametrize("native", [False, None])
 def test_chunked_accumulation_equals_the_whole_series_metrics(native):
     """ITAE across chunk joins, the final error, the overshoot's swing and the steady-state
-    window: the accumulator over chunks of 7 equals ``tracking_metrics`` on the whole."""
+    window: the accumulator over chunks of 7 equals ``tracking_metrics`` on the whole.
+
+    Written against a mutation-run survivor of models/run_metrics.py.
+    """
     s = _signals(90, seed=3)
     x, r = s["states"], s["refs"]
     r[0, :2] = x[0, :2] + 0.4 * np.array([math.sin(x[0, 2]), -math.cos(x[0, 2])])  # e_y(t0) = −0.4
@@ -151,7 +163,10 @@ def _frame_errors(s: dict) -> np.ndarray:
 @pytest.mark.parametrize("native", [False, None])
 def test_empty_and_one_sample_chunks_are_samples_like_any_other(native):
     """Chunks of 0 and 1 samples among longer ones change nothing (an empty chunk used to be
-    skipped, and a one-sample chunk must not be)."""
+    skipped, and a one-sample chunk must not be).
+
+    Written against a mutation-run survivor of models/run_metrics.py.
+    """
     s = _signals(40, seed=5)
     s["errors"] = _frame_errors(s)
     whole = MetricsAccumulator(0.25, settle_time=0.1, native=native)
@@ -169,6 +184,7 @@ def test_empty_and_one_sample_chunks_are_samples_like_any_other(native):
 
 
 def test_an_estimate_without_its_true_value_gives_no_estimation_metrics():
+    """Written against a mutation-run survivor of models/run_metrics.py."""
     s = _signals(30)
     acc = MetricsAccumulator(0.25)
     acc.add(s["t"], s["states"], s["refs"], s["errors"], s["z2"], None)
@@ -176,6 +192,7 @@ def test_an_estimate_without_its_true_value_gives_no_estimation_metrics():
 
 
 def test_no_steady_samples_give_nan_steady_metrics_as_the_whole_series_does():
+    """Written against a mutation-run survivor of models/run_metrics.py."""
     s = _signals(20, seed=6)
     s["errors"] = _frame_errors(s)
     acc = MetricsAccumulator(0.25, settle_time=5.0)
@@ -188,7 +205,10 @@ def test_no_steady_samples_give_nan_steady_metrics_as_the_whole_series_does():
 @pytest.mark.parametrize("e0", [-0.25, 0.25])
 def test_an_initial_error_equal_to_the_tolerance_defines_no_overshoot(e0):
     """The overshoot needs |e_y(t0)| strictly above ``lateral_tolerance``, as in
-    ``tracking_metrics``: at exactly the tolerance it is 0."""
+    ``tracking_metrics``: at exactly the tolerance it is 0.
+
+    Written against a mutation-run survivor of models/run_metrics.py.
+    """
     s = _signals(10, seed=7)
     x, r = s["states"], s["refs"]
     x[:, 2] = 0.0  # heading 0: e_y is the y difference
@@ -205,7 +225,10 @@ def test_an_initial_error_equal_to_the_tolerance_defines_no_overshoot(e0):
 
 
 def test_a_zero_tolerance_and_a_zero_initial_error_define_no_overshoot():
-    """``lateral_tolerance = 0`` is allowed; e_y(t0) = 0 is then not above it (no 0/0)."""
+    """``lateral_tolerance = 0`` is allowed; e_y(t0) = 0 is then not above it (no 0/0).
+
+    Written against a mutation-run survivor of models/run_metrics.py.
+    """
     s = _signals(10, seed=8)
     x, r = s["states"], s["refs"]
     x[:, 2] = 0.0
@@ -220,6 +243,7 @@ def test_a_zero_tolerance_and_a_zero_initial_error_define_no_overshoot():
 
 @pytest.mark.parametrize("tolerance", [-1e-6, math.nan])
 def test_a_negative_or_nan_tolerance_is_refused_by_both_paths(tolerance):
+    """Written against a mutation-run survivor of models/run_metrics.py."""
     s = _signals(5)
     with pytest.raises(AnalysisError, match="lateral_tolerance must be >= 0, got"):
         MetricsAccumulator(0.25, lateral_tolerance=tolerance)
@@ -229,6 +253,7 @@ def test_a_negative_or_nan_tolerance_is_refused_by_both_paths(tolerance):
 
 @pytest.mark.parametrize("name", ["settle_time", "edge_window", "startup_window"])
 def test_a_nan_window_is_refused_by_both_paths(name):
+    """Written against a mutation-run survivor of models/run_metrics.py."""
     s = _signals(5)
     with pytest.raises(AnalysisError, match="must be >= 0"):
         MetricsAccumulator(0.25, **{name: math.nan})
@@ -237,6 +262,7 @@ def test_a_nan_window_is_refused_by_both_paths(name):
 
 
 def test_a_result_needs_a_sample():
+    """Written against a mutation-run survivor of models/run_metrics.py."""
     with pytest.raises(AnalysisError, match="tracking metrics need at least one sample"):
         MetricsAccumulator(0.0).result()
     s = _signals(1)
@@ -247,6 +273,7 @@ def test_a_result_needs_a_sample():
 
 @pytest.mark.parametrize(("native", "used"), [(True, True), (None, True), (False, False)])
 def test_the_native_option_decides_who_reduces_the_chunks(monkeypatch, native, used):
+    """Written against a mutation-run survivor of models/run_metrics.py."""
     if run_metrics.sums_kernel() is None:
         pytest.skip("no C compiler")
     calls = []

@@ -46,7 +46,10 @@ def _geometric(shape, goal_cell, mode, eps):
 @pytest.mark.parametrize("shape", [(3, 4), (2, 3, 4)])
 @pytest.mark.parametrize("mode", ["local", "goal", "detour"])
 def test_geometric_heuristics_by_hand(shape, mode):
-    """Every entry of the geometric tables on a W != H (!= D) grid, obstacles ignored (1e-12)."""
+    """Every entry of the geometric tables on a W != H (!= D) grid, obstacles ignored (1e-12).
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     blocked = np.zeros(shape, dtype=bool)
     blocked.flat[5] = True  # not read by the geometric heuristics
     grid = grid_map(blocked)
@@ -86,7 +89,10 @@ def _dijkstra(grid, goal):
 @pytest.mark.parametrize("shape", [(4, 5), (2, 3, 4)])
 def test_oracle_detour_heuristic_by_hand(shape):
     """cost-to-go oracle: log 1/(max(d + h_j - h_i, 0) + eps) with h from Dijkstra; -inf on
-    blocked moves and on cells that cannot reach the goal; reads = the reachable cells."""
+    blocked moves and on cells that cannot reach the goal; reads = the reachable cells.
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     blocked = np.zeros(shape, dtype=bool)
     if len(shape) == 2:
         blocked[1, :] = True
@@ -141,7 +147,10 @@ def _two_routes(tau_a, tau_b, eta_a, eta_b):
 def test_transition_rule_frequencies(q0, scale):
     """P(A) = q0·[A is the arg-max] + (1 − q0)·w_A/(w_A + w_B), w = τ^α η^β (4000 ants, 4.5 σ);
     also with both η scaled by 1e-200 (w ~ 1e-400, below the smallest double: the roulette
-    must work relative to the largest weight)."""
+    must work relative to the largest weight).
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     alpha, beta = 1.5, 2.0
     colony, route_a, route_b = _two_routes(2.0, 1.0, 0.5 * scale, 1.0 * scale)
     w_a, w_b = 2.0**alpha * 0.5**beta, 1.0
@@ -159,7 +168,10 @@ def test_transition_rule_frequencies(q0, scale):
 
 def test_greedy_walk_backtracks_out_of_a_dead_end():
     """q0 = 1 (arg-max) on a 1 x 5 corridor with the pheromone pointing west, away from the
-    goal: the ant runs into the dead end x = 0, steps back to the start and walks east."""
+    goal: the ant runs into the dead end x = 0, steps back to the start and walks east.
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     from dmeda_ctrl.planners.antwalk import Colony
 
     grid = grid_map(np.zeros((1, 5), dtype=bool))
@@ -178,6 +190,7 @@ def test_greedy_walk_backtracks_out_of_a_dead_end():
 
 
 def test_walks_to_an_unreachable_goal_fail_and_search_the_whole_component():
+    """Written against a mutation-run survivor of planners/antwalk.py."""
     from dmeda_ctrl.planners.antwalk import Colony
 
     blocked = np.zeros((3, 5), dtype=bool)
@@ -193,7 +206,10 @@ def test_walks_to_an_unreachable_goal_fail_and_search_the_whole_component():
 
 def test_deposit_many_by_hand():
     """Ant System: τ ← (1−ρ)τ, + amounts[a] on each edge of every successful ant (lens > 0),
-    floor at tau_floor — every entry of a 4 x 3 table by hand (exact up to 1e-15)."""
+    floor at tau_floor — every entry of a 4 x 3 table by hand (exact up to 1e-15).
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     from dmeda_ctrl.planners.antwalk import deposit_many
 
     tau = np.array([[1.0, 0.5, 0.02], [2.0, 1.0, 1.0], [0.04, 1.0, 3.0], [1.0, 1.0, 1.0]])
@@ -269,7 +285,10 @@ def test_walks_equal_a_pure_python_replica_draw_for_draw(shape, maze, q0):
     """Three successive calls of 40 ants on a random maze (dead ends, backtracking, every
     2-D direction slot used), random pheromone, goal heuristic, start at the far corner from the
     goal: every path, direction slot, length (exact), the cells read, the stamps and the
-    global best equal the replica's."""
+    global best equal the replica's.
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     from dmeda_ctrl.planners.antwalk import Colony
 
     grid = _maze(shape, maze, 0.3 if len(shape) == 2 else 0.25)  # seeds with the goal reachable
@@ -315,7 +334,10 @@ def test_walks_equal_a_pure_python_replica_draw_for_draw(shape, maze, q0):
 
 
 def test_numba_draws_equal_random_state():
-    """The replica's premise: after ``np.random.seed(s)`` numba draws RandomState(s)'s doubles."""
+    """The replica's premise: after ``np.random.seed(s)`` numba draws RandomState(s)'s doubles.
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     from numba import njit
 
     @njit
@@ -333,7 +355,10 @@ def test_numba_draws_equal_random_state():
 def test_failed_walks_overwrite_the_buffers_of_earlier_successes():
     """A colony that walked successfully, then with every move into the goal removed: the
     second call's ants all fail, with lens 0 and length inf in every slot (no stale values),
-    and the global best stays the first call's."""
+    and the global best stays the first call's.
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     from dmeda_ctrl.planners.antwalk import Colony
 
     grid = grid_map(np.zeros((3, 4), dtype=bool))
@@ -351,7 +376,10 @@ def test_failed_walks_overwrite_the_buffers_of_earlier_successes():
 def test_an_equally_long_walk_does_not_replace_the_global_best():
     """Routes A = east, south-east and B = south-east, east (both 1 + √2, the same double)
     on a 3 x 2 grid, forced one after the other by greedy walks (q0 = 1): the global best
-    stays A, and a longer route C (3) does not replace it either."""
+    stays A, and a longer route C (3) does not replace it either.
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     from dmeda_ctrl.planners.antwalk import Colony
 
     grid = grid_map(np.zeros((2, 3), dtype=bool))
@@ -393,7 +421,10 @@ def test_improve_straightens_a_zigzag_and_keeps_optimal_paths(mode):
     """Open 6 x 5 grid: a right/down zigzag from (0, 0) to (k, k) becomes the diagonal, the
     unique shortest path (length k√2, 1e-12; for k = 1 the gain 2 − √2 is below 1), written
     into the ant's buffers with its direction slots, and offered as the global best.  Two
-    equally long paths to (2, 1) are optimal: kept as they are (same buffers, same length)."""
+    equally long paths to (2, 1) are optimal: kept as they are (same buffers, same length).
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     from dmeda_ctrl.planners.antwalk import Colony
 
     grid = grid_map(np.zeros((5, 6), dtype=bool))
@@ -421,7 +452,10 @@ def test_improve_straightens_a_zigzag_and_keeps_optimal_paths(mode):
 
 def test_window_search_results_are_cached_per_path_and_none_leaves_the_ant():
     """The same path improved twice runs the window search once (one cache hit), with the
-    same result; ``local_search="none"`` returns the length and leaves the buffers alone."""
+    same result; ``local_search="none"`` returns the length and leaves the buffers alone.
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     from dmeda_ctrl.planners.antwalk import Colony
     from dmeda_ctrl.planners.localsearch import LocalSearch
 
@@ -450,7 +484,10 @@ def test_window_search_results_are_cached_per_path_and_none_leaves_the_ant():
 
 def test_warm_start_pheromone_is_copied_and_unreachable_is_known_only_to_the_oracle():
     """A warm-start table is copied (the caller's array survives an MMAS update unchanged);
-    ``unreachable`` is True only for the oracle with an infinite cost-to-go at the start."""
+    ``unreachable`` is True only for the oracle with an infinite cost-to-go at the start.
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     from dmeda_ctrl.planners.antwalk import Colony
 
     grid = grid_map(np.zeros((1, 3), dtype=bool))
@@ -470,6 +507,7 @@ def test_warm_start_pheromone_is_copied_and_unreachable_is_known_only_to_the_ora
 
 
 def test_read_cells_reports_the_window_searchs_reads():
+    """Written against a mutation-run survivor of planners/antwalk.py."""
     from dmeda_ctrl.planners.antwalk import Colony
 
     grid = grid_map(np.zeros((5, 6), dtype=bool))
@@ -500,7 +538,10 @@ def _impossible_geometric(grid):
 def test_impossible_moves_are_minus_infinity_and_nothing_else_is_infinite_or_nan(shape, mode):
     """An impossible move has log η = -inf exactly (η = 0: the roulette never takes it), never
     +inf or NaN; every other entry is finite.  Geometric: off-map moves; oracle: blocked moves
-    and moves from or into cells that cannot reach the goal (independent Dijkstra)."""
+    and moves from or into cells that cannot reach the goal (independent Dijkstra).
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     blocked = np.zeros(shape, dtype=bool)
     blocked.flat[[3, 7, 8]] = True
     grid = grid_map(blocked)
@@ -523,7 +564,10 @@ def test_oracle_clamps_the_rounding_of_negative_detours(shape):
     """On open maps the float cost-to-go rounds some detours d + h_j - h_i to about -1e-14
     (equal-length routes summed in another order).  The documented max(., 0) clamp makes
     log η <= -log eps hold exactly (no tolerance), with equality on those steps; every entry
-    matches an independent Dijkstra to 1e-12."""
+    matches an independent Dijkstra to 1e-12.
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     grid = grid_map(np.zeros(shape, dtype=bool))
     eps = 0.3
     log_eta, field, _ = heuristic_log_eta(grid, 0, "field", epsilon=eps)
@@ -544,7 +588,10 @@ def test_oracle_clamps_the_rounding_of_negative_detours(shape):
 def test_at_beta_zero_the_transition_rule_ignores_eta_but_a_zero_eta_stays_no_move():
     """β = 0: w = τ^α, so P(A) = τ_A^α/(τ_A^α + τ_B^α) whatever η_A, η_B (4000 ants, 4.5 σ);
     every other move of the two-route grid has η = 0 (log η = −inf), and 0·(−inf) must not
-    open it: every ant takes A or B, three cells each."""
+    open it: every ant takes A or B, three cells each.
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     alpha = 1.5
     colony, route_a, route_b = _two_routes(2.0, 1.0, 1e-3, 1.0)  # η would favour B 1000 : 1
     p_a = 2.0**alpha / (2.0**alpha + 1.0)
@@ -563,7 +610,10 @@ def test_at_beta_zero_the_transition_rule_ignores_eta_but_a_zero_eta_stays_no_mo
 def test_walks_with_zero_eta_moves_equal_the_replica_also_at_beta_zero(beta, q0):
     """A random 12 % of the moves get η = 0 (log η = −inf) on a 9 x 11 maze: the walks, with
     β = 0 as well (where 0·(−inf) is NaN), equal the replica's draw for draw (which never forms
-    β·log η for such a move), no ant steps along an η = 0 move, and most ants arrive."""
+    β·log η for such a move), no ant steps along an η = 0 move, and most ants arrive.
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     from dmeda_ctrl.planners.antwalk import Colony
 
     grid = _maze((9, 11), 4, 0.3)
@@ -595,7 +645,10 @@ def test_a_shortcut_of_any_legal_walk_rasterises():
     the shortcut of a legal cell path keeps only waypoints it saw by line of sight, so the
     segments always rasterise.  Random legal walks (what an ant leaves, loops included) on
     random 2-D and 3-D maps, three look-aheads: never None, and the result is a legal path
-    between the same ends."""
+    between the same ends.
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
     from dmeda_ctrl.planners.postprocess import rasterize, shortcut
 
     rng = np.random.default_rng(5)

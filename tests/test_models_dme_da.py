@@ -43,7 +43,10 @@ def _torque(ctrl, s: dict[str, np.ndarray], k: np.ndarray) -> np.ndarray:
 def test_dme_da_uses_the_given_config_robot_and_gains():
     """Kills ``config or default_config()`` -> ``config and default_config()`` (the given
     config would be replaced by the default one): the gains and the nominal M̄, B̄ of a
-    non-default robot are used, checked through the plant's M̄⁻¹B̄ to 1e-12."""
+    non-default robot are used, checked through the plant's M̄⁻¹B̄ to 1e-12.
+
+    Written against a mutation-run survivor of models/dme_da.py.
+    """
     ctrl = dme_da_controller(Config(robot=ROBOT, dynamic=GAINS))
     assert ctrl.p0 == (7.0, 13.0)
     k = np.array(ctrl.p0)
@@ -56,7 +59,10 @@ def test_dme_da_uses_the_given_config_robot_and_gains():
 
 
 def test_dme_da_without_config_is_the_default_one():
-    """``dme_da_controller()`` equals ``dme_da_controller(default_config())``."""
+    """``dme_da_controller()`` equals ``dme_da_controller(default_config())``.
+
+    Written against a mutation-run survivor of models/dme_da.py.
+    """
     a, b = dme_da_controller(), dme_da_controller(default_config())
     assert a.p0 == b.p0 == (DynamicGains().kv, DynamicGains().komega)
     s = _signals(5)
@@ -67,7 +73,10 @@ def test_dme_da_without_config_is_the_default_one():
 def test_dme_da_without_eso_ignores_the_estimate():
     """Kills ``ca.SX.zeros(2)`` -> ``zeros(3)`` in the no-compensation branch (never built
     otherwise): the controller builds, does not depend on z, and its torque gives back
-    ``V̇_c + K_f (V_c − V)`` through the plant's M̄⁻¹B̄ (1e-12)."""
+    ``V̇_c + K_f (V_c − V)`` through the plant's M̄⁻¹B̄ (1e-12).
+
+    Written against a mutation-run survivor of models/dme_da.py.
+    """
     ctrl = dme_da_controller(Config(robot=ROBOT, dynamic=GAINS), compensate=False)
     assert ctrl.name == "dme-da-no-eso"
     assert not ctrl.uses_eso
