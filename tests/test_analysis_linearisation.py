@@ -18,7 +18,15 @@ from dmeda_ctrl.analysis.error_models import (
     tracking_error_loop,
     tracking_error_model,
 )
-from dmeda_ctrl.analysis.linearisation import finite_difference_jacobians, linearise_along, linearise_function
+from dmeda_ctrl.analysis.linearisation import (
+    LinearisationResult,
+    TimeVaryingLinearisation,
+    finite_difference_jacobians,
+    function_jacobians,
+    linearise,
+    linearise_along,
+    linearise_function,
+)
 from dmeda_ctrl.analysis.stability import lyapunov_check, stability
 from dmeda_ctrl.config import ESOGains, KinematicGains, default_config
 from dmeda_ctrl.errors import AnalysisError
@@ -349,3 +357,324 @@ def test_poles_on_the_imaginary_axis_have_a_damping_of_plus_zero():
     assert st.verdict == "marginal"
     assert st.min_damping == 0.0 and math.copysign(1.0, st.min_damping) == 1.0
     assert f"{st.min_damping:.4g}" == "0"
+
+
+# -- From the mutation run of analysis/linearisation.py --------------------------------------------
+# Tests written against mutants of ``analysis/linearisation.py`` that survived (docs/testing.rst).
+#
+# The model is a damped oscillator with a known linearisation::
+#
+#     ẋ0 = x1,   ẋ1 = −p x0 − 0.5 x1 + 2 u − x1³      →   A = [[0, 1], [−p, −0.5 − 3 x1²]],  B = [[0], [2]]
+#
+# so every matrix is checked against a closed form (to 1e-12).
+
+
+P = 4.0
+
+
+def _toy() -> ca.Function:
+    x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p")
+    xdot = ca.vertcat(x[1], -p * x[0] - 0.5 * x[1] + 2 * u - x[1] ** 3)
+    return ca.Function("toy", [x, u, p], [xdot, 3 * x], ["x", "u", "p"], ["xdot", "y2"])
+
+
+def _point(x1: float = 0.0) -> dict[str, object]:
+    return {"x": [0.3, x1], "u": 0.1, "p": P}
+
+
+def _result(a: float | np.ndarray, b: float | np.ndarray) -> LinearisationResult:
+    """A 1-state, 1-input result with the given A and B (no Function involved)."""
+    a, b = np.atleast_2d(a).astype(float), np.atleast_2d(b).astype(float)
+    return LinearisationResult(
+        A=a, B=b, C=np.eye(1), D=np.zeros((1, 1)), point={}, state_names=("s",), input_names=("i",),
+        output_names=("s",),
+    )  # fmt: skip
+
+
+def _along(a_values, b_values) -> TimeVaryingLinearisation:
+    models = tuple(_result(a, b) for a, b in zip(a_values, b_values))
+    return TimeVaryingLinearisation(t=np.arange(len(models), dtype=float), models=models)
+
+
+def test_toy_matches_its_closed_form():
+    """Written against a mutation-run survivor of analysis/linearisation.py."""
+    lin = linearise_function(_toy(), _point(0.2), states="x", inputs=("u",))
+    np.testing.assert_allclose(lin.A, [[0.0, 1.0], [-P, -0.5 - 3 * 0.04]], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(lin.B, [[0.0], [2.0]], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(lin.residual, [0.2, -P * 0.3 - 0.1 + 0.2 - 0.008], rtol=1e-12)
+    assert lin.n_states == 2
+
+
+def test_result_arrays_are_read_only():
+    """Kills ``a.setflags(write=False)`` removed / ``write=True`` in ``_freeze``.
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    lin = linearise_function(_toy(), _point(), states="x", inputs=("u",))
+    for arr in (lin.A, lin.B, lin.C, lin.D, lin.residual, *lin.point.values()):
+        assert not arr.flags.writeable
+    with pytest.raises(ValueError, match="read-only"):
+        lin.A[0, 0] = 1.0
+
+
+def test_default_residual_is_empty_and_a_stateless_model_has_no_eigenvalues():
+    """Kills ``np.zeros(0)`` -> ``zeros(1)`` in the residual default and in ``eigenvalues``.
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    r = _result(1.0, 1.0)
+    assert r.residual.shape == (0,)
+    assert r.n_states == 1
+    empty = LinearisationResult(
+        A=np.zeros((0, 0)), B=np.zeros((0, 1)), C=np.zeros((0, 0)), D=np.zeros((0, 1)), point={},
+        state_names=(), input_names=("i",), output_names=(),
+    )  # fmt: skip
+    assert empty.eigenvalues.shape == (0,)
+    assert empty.n_states == 0
+
+
+def test_statespace_is_named_after_the_function_and_to_dict_holds_the_model():
+    """Kills ``function_name or None`` -> ``and`` and ``to_dict`` returning None.
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    lin = linearise_function(_toy(), _point(), states="x", inputs=("u",))
+    assert lin.to_statespace().name == "toy"
+    d = lin.to_dict()
+    assert d["function"] == "toy"
+    assert d["states"] == ["x[0]", "x[1]"] and d["inputs"] == ["u"] and d["outputs"] == ["x[0]", "x[1]"]
+    for key in "ABCD":
+        np.testing.assert_array_equal(d[key], getattr(lin, key))
+    roots = np.roots([1.0, 0.5, P])
+    np.testing.assert_allclose(np.sort_complex(d["eigenvalues"]), np.sort_complex(roots), rtol=1e-12)
+    assert set(d["point"]) == {"x", "u", "p"}
+
+
+def test_max_variation_is_measured_from_the_first_sample():
+    """Kills ``A[0]``/``B[0]`` -> ``[1]`` and ``B - B[0]`` -> ``B + B[0]`` in ``max_variation``:
+    A = 0, 1, 2 with constant B = 3 varies by exactly 2, as does A = 5 with B = 0, 1, 2.
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    assert _along([0.0, 1.0, 2.0], [3.0, 3.0, 3.0]).max_variation() == 2.0
+    assert _along([5.0, 5.0, 5.0], [0.0, 1.0, 2.0]).max_variation() == 2.0
+    assert _along([5.0, 5.0], [-3.0, -3.0]).max_variation() == 0.0
+
+
+def test_is_time_invariant_threshold_is_tol_times_the_first_sample_size():
+    """Kills the default tolerance 1e-9 changed, ``max(1.0, ...)`` -> ``max(2.0, ...)``, the scale
+    taken from the second sample, ``<=`` -> ``<`` and ``tol * scale`` -> ``tol / scale``.
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    # default tol 1e-9 with scale 1 (entries <= 0.5): 1.5e-9 is too much, 0.5e-9 is not
+    assert not _along([0.5, 0.5 + 1.5e-9], [0.5, 0.5]).is_time_invariant()
+    assert _along([0.5, 0.5 + 0.5e-9], [0.5, 0.5]).is_time_invariant()
+    assert not _along([0.5, 0.5 + 1e-6], [0.5, 0.5]).is_time_invariant()
+    # scale = the first sample's largest entry (100), not the second's (1000)
+    assert not _along([100.0, 1000.0], [0.0, 0.0]).is_time_invariant(tol=5.0)
+    assert not _along([0.0, 0.0], [100.0, 1000.0]).is_time_invariant(tol=5.0)
+    assert _along([100.0, 1000.0], [0.0, 0.0]).is_time_invariant(tol=10.0)
+    # relative: 5e-8 on entries of 10 is within 1e-8 x 10
+    assert _along([10.0, 10.0 + 5e-8], [1.0, 1.0]).is_time_invariant(tol=1e-8)
+    # a constant trajectory is time-invariant even with tol = 0
+    assert _along([2.0, 2.0, 2.0], [1.0, 1.0, 1.0]).is_time_invariant(tol=0.0)
+
+
+def test_default_signal_names():
+    """Kills the default names ``base[i]`` lost (``return None``) and the scalar rule
+    ``n > 1`` -> ``>=`` / ``> 2``: a 2-vector is ``x[0], x[1]``, a scalar is ``x``.
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    lin = linearise_function(_toy(), _point(), states="x", inputs=("u", "p"), outputs="y2")
+    assert lin.state_names == ("x[0]", "x[1]")
+    assert lin.input_names == ("u", "p")
+    assert lin.output_names == ("y[0]", "y[1]")
+    np.testing.assert_array_equal(lin.C, 3 * np.eye(2))
+    s = ca.SX.sym("s")
+    g = ca.Function("g", [s], [-2 * s, s], ["x"], ["xdot", "y"])
+    one = linearise_function(g, {"x": 1.0}, states="x", inputs=(), outputs="y")
+    assert one.state_names == ("x",) and one.output_names == ("y",)
+    assert one.B.shape == (1, 0) and one.D.shape == (1, 0)
+    np.testing.assert_array_equal(one.A, [[-2.0]])
+
+
+def test_wrong_number_of_names_is_an_error():
+    """Kills the length check of given names removed.
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    with pytest.raises(AnalysisError, match="state has 2 entries but 3 names were given"):
+        linearise_function(_toy(), _point(), states="x", inputs=("u",), state_names=("a", "b", "c"))
+    with pytest.raises(AnalysisError, match="input has 1 entries but 2 names were given"):
+        linearise_function(_toy(), _point(), states="x", inputs=("u",), input_names=("a", "b"))
+
+
+def test_output_function_gives_c_and_d():
+    """Kills the ``isinstance(outputs, ca.Function)`` branch removed: ``y = x0 + 3u`` has
+    C = [[1, 0]], D = [[3]] (exact).
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u")
+    h = ca.Function("h", [x, u], [x[0] + 3 * u], ["x", "u"], ["y"])
+    lin = linearise_function(_toy(), _point(), states="x", inputs=("u",), outputs=h)
+    np.testing.assert_array_equal(lin.C, [[1.0, 0.0]])
+    np.testing.assert_array_equal(lin.D, [[3.0]])
+    assert lin.output_names == ("y",)
+
+
+def test_output_function_with_unknown_inputs_is_an_error():
+    """Written against a mutation-run survivor of analysis/linearisation.py."""
+    q = ca.SX.sym("q")
+    h = ca.Function("h", [q], [q], ["q"], ["y"])
+    with pytest.raises(
+        AnalysisError, match=r"output Function 'h' needs inputs \['q'\] that 'toy' does not have"
+    ):
+        linearise_function(_toy(), _point(), states="x", inputs=("u",), outputs=h)
+
+
+def test_unknown_derivative_and_state_as_input_are_errors():
+    """Kills the ``derivative not in outs`` and the ``states in inputs`` checks removed.
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    with pytest.raises(AnalysisError, match="toy: no output 'nope'; outputs are"):
+        linearise_function(_toy(), _point(), states="x", inputs=("u",), derivative="nope")
+    with pytest.raises(AnalysisError, match="'x' cannot be both the state and an input"):
+        linearise_function(_toy(), _point(), states="x", inputs=("x", "u"))
+
+
+def _ode() -> ca.Function:
+    """The toy as ``ode(x, u, p) -> xdot`` (no layouts: every default comes from the rules)."""
+    x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p")
+    xdot = ca.vertcat(x[1], -p * x[0] - 0.5 * x[1] + 2 * u - x[1] ** 3)
+    return ca.Function("ode", [x, u, p], [xdot], ["x", "u", "p"], ["xdot"])
+
+
+def test_linearise_defaults_u0_to_zero_and_needs_p0_without_layouts():
+    """Kills ``return np.zeros(size)`` -> None and ``size == 0`` -> ``size == 1`` in
+    ``_default_vector``: u0 defaults to 0, a missing x0 or p0 (no layout) is an error, an
+    empty p needs no value.
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    sys = linearise(_ode(), x0=[0.0, 0.0], p0=[P])
+    np.testing.assert_allclose(sys.A, [[0.0, 1.0], [-P, -0.5]], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(sys.B, [[0.0], [2.0]], rtol=1e-12, atol=1e-12)
+    with pytest.raises(AnalysisError, match="p0 is needed: the model has no p layout with defaults"):
+        linearise(_ode(), x0=[0.0, 0.0])
+    with pytest.raises(AnalysisError, match="x0 is needed: the model has no x layout with defaults"):
+        linearise(_ode(), p0=[P])
+    x, u, p = ca.SX.sym("x"), ca.SX.sym("u"), ca.SX.sym("p", 0)
+    free = ca.Function("free", [x, u, p], [-x + u], ["x", "u", "p"], ["xdot"])
+    np.testing.assert_array_equal(linearise(free, x0=[0.0]).A, [[-1.0]])
+
+
+def test_linearise_equilibrium_tolerance_is_tol_times_the_point_size():
+    """Kills the default ``tol=1e-8`` changed, ``max(1.0, ...)`` -> ``max(2.0, ...)``,
+    ``drift <= tol * scale`` -> ``<`` and ``tol * scale`` -> ``tol / scale``.
+
+    At ``x = (0, δ)``, ``u = 0`` the drift max|ẋ| is exactly δ (ẋ0 = x1; |ẋ1| ≈ δ/2) and the
+    scale is 1.
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    with pytest.raises(
+        AnalysisError, match=r"ode: the point is not an equilibrium \(max \|xdot\| = 1.5e-08\)"
+    ):
+        linearise(_ode(), x0=[0.0, 1.5e-8], p0=[P])
+    linearise(_ode(), x0=[0.0, 0.5e-8], p0=[P])
+    linearise(_ode(), x0=[0.0, 1.5e-8], p0=[P], equilibrium=False)
+    linearise(_ode(), x0=[0.0, 0.0], p0=[P], tol=0.0)  # exact equilibrium: drift 0 <= 0
+    # scale = max(1, |x0|, |u0|) = 20: a drift of 5e-8 is within 1e-8 x 20
+    linearise(_ode(), x0=[10.0, 5e-8], u0=[P * 10.0 / 2.0], p0=[P], tol=1e-8)
+    with pytest.raises(AnalysisError, match="not an equilibrium"):
+        linearise(_ode(), x0=[10.0, 5e-6], u0=[P * 10.0 / 2.0], p0=[P], tol=1e-8)
+
+
+def test_finite_difference_step_is_relative_to_the_point():
+    """Kills the default ``step=1e-6`` changed, ``step * max(1, |x|)`` -> ``/`` and
+    ``max(1.0, ...)`` -> ``max(2.0, ...)``: for ``ẋ = (x − c)³`` at ``x = c`` the central
+    difference is exactly ``h²`` (``((h³) − (−h³)) / 2h``), so it reads the step back:
+    ``h = 1e-6`` at ``c = 0`` and ``h = 1e-6 · 10`` at ``c = 10`` (rtol 1e-6).
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    for c, h in ((0.0, 1e-6), (0.5, 1e-6), (10.0, 1e-5), (-10.0, 1e-5)):
+        x = ca.SX.sym("x")
+        cubic = ca.Function("cubic", [x], [(x - c) ** 3], ["x"], ["xdot"])
+        a, b = finite_difference_jacobians(cubic, {"x": c}, states="x", inputs=())
+        np.testing.assert_allclose(a, [[h * h]], rtol=1e-6)
+        assert b.shape == (1, 0)
+
+
+def test_finite_differences_perturb_one_entry_at_a_time_about_the_point():
+    """Kills ``plus[name] = base.copy()`` / ``minus[name] = base.copy()`` removed (the point
+    itself would be shifted by each step): for the bilinear ``ẋ = (x0 x1, x1 u)`` central
+    differences are exact up to rounding, so they equal the AD Jacobians to 1e-9.
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u")
+    bilinear = ca.Function("bilinear", [x, u], [ca.vertcat(x[0] * x[1], x[1] * u)], ["x", "u"], ["xdot"])
+    point = {"x": [0.7, -1.3], "u": 2.5}
+    a, b = finite_difference_jacobians(bilinear, point, states="x", inputs="u")
+    np.testing.assert_allclose(a, [[-1.3, 0.7], [0.0, 2.5]], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b, [[0.0], [-1.3]], rtol=0, atol=1e-9)
+    lin = linearise_function(bilinear, point, states="x", inputs=("u",))
+    np.testing.assert_allclose(a, lin.A, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b, lin.B, rtol=0, atol=1e-9)
+
+
+def test_finite_differences_with_empty_inputs_have_empty_columns():
+    """Kills ``np.zeros((rows, 0))`` -> ``(rows, 1)`` for an input with no entries and for no
+    inputs, and the rows of the empty B taken from the states (``A.shape[1]``): B has one
+    row per entry of ẋ, like A, also when ẋ is not the state's size.
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 0)
+    g = ca.Function("g", [x, u, p], [ca.vertcat(x[0] * u, -x[1])], ["x", "u", "p"], ["xdot"])
+    point = {"x": [1.0, 2.0], "u": 3.0, "p": np.zeros(0)}
+    a, b = finite_difference_jacobians(g, point, states="x", inputs=("u", "p"))
+    np.testing.assert_allclose(a, [[3.0, 0.0], [0.0, -1.0]], atol=1e-9)
+    np.testing.assert_allclose(b, [[1.0], [0.0]], atol=1e-9)
+    a, b = finite_difference_jacobians(g, point, states="x", inputs="p")
+    assert b.shape == (2, 0)
+    h = ca.Function("h", [x, u], [x[0] + x[1]], ["x", "u"], ["xdot"])  # 1 output, 2 states
+    a, b = finite_difference_jacobians(h, {"x": [1.0, 2.0], "u": 0.0}, states="x", inputs=())
+    np.testing.assert_allclose(a, [[1.0, 1.0]], atol=1e-9)
+    assert b.shape == (1, 0)
+
+
+def test_linearise_along_rejects_non_finite_times():
+    """Kills the finiteness check of the sample times removed.
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    with pytest.raises(AnalysisError, match="linearise_along: sample times must be finite"):
+        linearise_along(_toy(), [0.0, np.nan], lambda t: _point(), states="x", inputs=("u",))
+    tv = linearise_along(_toy(), [0.0, 1.0], lambda t: _point(0.1 * t), states="x", inputs=("u",))
+    np.testing.assert_allclose(tv.A[1, 1, 1], -0.5 - 3 * 0.01, rtol=1e-12)
+    assert not tv.is_time_invariant()
+
+
+def test_function_jacobians_closed_form():
+    """``function_jacobians`` (not used elsewhere in the map's tests): the value and the
+    Jacobians of ``(a0 b, a1 + b²)`` with respect to a and b, exact; unknown names are errors.
+
+    Written against a mutation-run survivor of analysis/linearisation.py.
+    """
+    a, b = ca.SX.sym("a", 2), ca.SX.sym("b")
+    k = ca.Function("k", [a, b], [ca.vertcat(a[0] * b, a[1] + b**2)], ["a", "b"], ["tau"])
+    out = function_jacobians(k, {"a": [2.0, -1.0], "b": 3.0}, "tau", ["a", "b"])
+    assert set(out) == {"value", "a", "b"}
+    np.testing.assert_allclose(out["value"], [6.0, 8.0], rtol=1e-14)
+    np.testing.assert_allclose(out["a"], [[3.0, 0.0], [0.0, 1.0]], rtol=1e-14)
+    np.testing.assert_allclose(out["b"], [[2.0], [6.0]], rtol=1e-14)
+    only_b = function_jacobians(k, {"a": [2.0, -1.0], "b": 3.0}, "tau", ["b"])
+    np.testing.assert_allclose(only_b["b"], [[2.0], [6.0]], rtol=1e-14)
+    with pytest.raises(AnalysisError, match="k: no input 'q'; inputs are"):
+        function_jacobians(k, {"a": [2.0, -1.0], "b": 3.0}, "tau", ["q"])

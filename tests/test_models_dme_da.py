@@ -1,4 +1,4 @@
-"""Tests written against mutants of ``models/dme_da.py`` that survived (docs/testing.rst).
+"""The DME-DA dynamic controller (``models/dme_da.py``).
 
 The independent path: the plant's own control acceleration ``M̄⁻¹ B̄ τ``
 (:func:`~dmeda_ctrl.models.plant.control_acceleration`) applied to the controller's torque

@@ -75,6 +75,7 @@ def me2(tmp_path_factory):
 
 
 def test_fmi_version_and_interface_normalisation():
+    """Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py."""
     assert [fmi_version(v) for v in (3, "3", "3.0", " 3.0 ", 2, "2", "2.0")] == [3, 3, 3, 3, 2, 2, 2]
     for bad in (1, 4, "3.1", "2.1", "", True):
         with pytest.raises(FMUInputError, match="fmi must be 3 or 2"):
@@ -92,6 +93,7 @@ def test_fmi_version_and_interface_normalisation():
 
 
 def test_fixed_step_must_be_a_positive_finite_number(tmp_path):
+    """Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py."""
     for bad in (0.0, -1e-3, float("inf"), float("nan"), True, "0.001", None):
         with pytest.raises(FMUInputError, match="fixed_step must be a positive finite number"):
             export_spec(_spec(), tmp_path / "a.fmu", fixed_step=bad)
@@ -101,11 +103,13 @@ def test_fixed_step_must_be_a_positive_finite_number(tmp_path):
 
 
 def test_platform_folder_is_fmpys():
+    """Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py."""
     assert platform_folder(2) == fmpy.platform and platform_folder(3) == fmpy.platform_tuple
     assert platform_folder(2) != platform_folder(3)
 
 
 def test_find_compiler_prefers_cc_then_gcc_then_cc(monkeypatch, tmp_path):
+    """Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py."""
     import shutil
 
     monkeypatch.setenv("CC", "sh")
@@ -122,6 +126,7 @@ def test_find_compiler_prefers_cc_then_gcc_then_cc(monkeypatch, tmp_path):
 
 
 def test_fmi_header_dir_checks_both_headers(monkeypatch, tmp_path):
+    """Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py."""
     folder = build.fmi_header_dir()
     assert (folder / "fmi2Functions.h").is_file() and (folder / "fmi3Functions.h").is_file()
     fake = tmp_path / "fmpy"
@@ -137,6 +142,7 @@ def test_fmi_header_dir_checks_both_headers(monkeypatch, tmp_path):
 
 
 def test_compile_library_reports_the_first_error_line_and_unrunnable_compilers(tmp_path, monkeypatch):
+    """Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py."""
     bad = tmp_path / "bad.c"
     bad.write_text("int ok(void) { return 0; }\nint broken(void) { return undeclared_name; }\n")
     with pytest.raises(FMUError, match=r"failed \(exit [1-9]\d*\): .*error.*undeclared_name"):
@@ -157,7 +163,10 @@ def test_compile_library_reports_the_first_error_line_and_unrunnable_compilers(t
 
 
 def test_model_functions_match_the_spec_rk4_and_jacobian():
-    """dmeda_eval = the spec's function; dmeda_step = one RK4 step by hand; dmeda_fwd = J @ seed."""
+    """dmeda_eval = the spec's function; dmeda_step = one RK4 step by hand; dmeda_fwd = J @ seed.
+
+    Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py.
+    """
     spec = _spec()
     ev, step, fwd = model_functions(spec)
     t, x, u, p = 0.3, np.array([0.4, -0.2]), np.array([FORCE, DRAG]), np.array([K, C])
@@ -185,6 +194,7 @@ def test_model_functions_match_the_spec_rk4_and_jacobian():
 
 
 def test_cs3_fmu_contents_result_and_header(cs3):
+    """Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py."""
     assert cs3.fmi == 3 and cs3.interface == "cs" and cs3.kind == "oscillator" and cs3.problems == ()
     assert cs3.fixed_step == 0.01 and cs3.identifier == "osc"
     assert cs3.variables == tuple(v.name for v in _spec().variables())
@@ -205,7 +215,10 @@ def test_cs3_fmu_contents_result_and_header(cs3):
 
 
 def test_cs3_fmu_simulates_like_native_rk4_and_the_closed_form(cs3):
-    """FMPy, communication step 0.1 s = ten 0.01 s RK4 steps: = native RK4 (1e-12), = closed form (1e-7)."""
+    """FMPy, communication step 0.1 s = ten 0.01 s RK4 steps: = native RK4 (1e-12), = closed form (1e-7).
+
+    Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py.
+    """
     from fmpy import simulate_fmu
 
     res = simulate_fmu(str(cs3.path), stop_time=2.0, output_interval=0.1, output=["pos", "vel"])
@@ -223,7 +236,10 @@ def test_cs3_fmu_simulates_like_native_rk4_and_the_closed_form(cs3):
 
 
 def test_me2_fmu_without_sources_simulates_like_the_closed_form(me2):
-    """FMI 2 ME (FMPy CVode, rtol 1e-10) against the closed form to 1e-7; no sources/, no problems run."""
+    """FMI 2 ME (FMPy CVode, rtol 1e-10) against the closed form to 1e-7; no sources/, no problems run.
+
+    Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py.
+    """
     from fmpy import read_model_description, simulate_fmu
 
     assert me2.fmi == 2 and me2.interface == "me" and me2.problems == () and me2.kind == "model"
@@ -243,7 +259,10 @@ def test_me2_fmu_without_sources_simulates_like_the_closed_form(me2):
 
 
 def test_validation_problems_raise_and_leave_nothing(tmp_path, monkeypatch):
-    """Problems from validate_fmu: FMUError naming the first and how many more; no file written."""
+    """Problems from validate_fmu: FMUError naming the first and how many more; no file written.
+
+    Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py.
+    """
 
     def fake_compile(main: Path, output: Path) -> Path:  # no C build needed for this path
         output.write_bytes(b"not a library")
@@ -270,7 +289,10 @@ def test_validation_problems_raise_and_leave_nothing(tmp_path, monkeypatch):
 
 def test_the_binary_exports_the_fmi_api_only(cs3, tmp_path):
     """-fvisibility=hidden and no CasADi export macro: the generated model functions stay
-    private to the binary (two FMUs with one identifier can be loaded side by side)."""
+    private to the binary (two FMUs with one identifier can be loaded side by side).
+
+    Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py.
+    """
     import ctypes
 
     name = f"binaries/{platform_folder(3)}/osc{fmpy.sharedLibraryExtension}"
@@ -283,7 +305,10 @@ def test_the_binary_exports_the_fmi_api_only(cs3, tmp_path):
 
 
 def test_model_functions_report_a_function_that_fails_with_sx_and_mx():
-    """A function neither SX nor MX symbols can be passed to raises CasADi's error (not swallowed)."""
+    """A function neither SX nor MX symbols can be passed to raises CasADi's error (not swallowed).
+
+    Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py.
+    """
     spec = _spec()
     t, x, u = ca.MX.sym("t"), ca.MX.sym("x", 2), ca.MX.sym("u", 2)
     p4 = ca.MX.sym("p", 2, 2)  # 4 parameters as a 2 x 2 matrix: a 4 x 1 vector cannot be passed
@@ -300,7 +325,10 @@ def test_model_functions_report_a_function_that_fails_with_sx_and_mx():
 def test_a_model_only_mx_can_trace_is_built_from_mx_symbols():
     """A mass-matrix model solving M(p)·a = f with a linear-solver plugin (``ca.solve(..., "qr")``)
     cannot be called with SX symbols ("'solve' with plugin not defined for SX"); the
-    Functions are then built from MX symbols, with the values of NumPy's solve (1e-12)."""
+    Functions are then built from MX symbols, with the values of NumPy's solve (1e-12).
+
+    Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py.
+    """
     t, x, u, p = ca.MX.sym("t"), ca.MX.sym("x", 2), ca.MX.sym("u", 1), ca.MX.sym("p", 2)
     mass = ca.vertcat(ca.horzcat(p[0], 0.2), ca.horzcat(0.2, p[1]))
     acc = ca.solve(mass, ca.vertcat(u[0] - x[0], -x[1]), "qr")
@@ -332,7 +360,10 @@ def test_a_model_only_mx_can_trace_is_built_from_mx_symbols():
 
 
 def test_model_functions_without_states_or_without_outputs():
-    """Empty xdot / y: the directional derivative has an empty (0 x 1) part, the other by hand."""
+    """Empty xdot / y: the directional derivative has an empty (0 x 1) part, the other by hand.
+
+    Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py.
+    """
     t, u, p = ca.SX.sym("t"), ca.SX.sym("u"), ca.SX.sym("p")
     x0, x1 = ca.SX.sym("x", 0), ca.SX.sym("x")
     gain = ModelSpec(
@@ -358,7 +389,10 @@ def test_model_functions_without_states_or_without_outputs():
 
 def test_compile_failure_without_an_error_line_reports_the_first_300_characters(tmp_path, monkeypatch):
     """A compiler failing with no line containing "error": the message carries the stripped
-    stderr cut at exactly 300 characters (a fake compiler script, exit 3)."""
+    stderr cut at exactly 300 characters (a fake compiler script, exit 3).
+
+    Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py.
+    """
     text = "w" * 299 + "Z" + "tail that must not appear"
     script = tmp_path / "fakecc"
     script.write_text(f"#!/bin/sh\nprintf '  {text}\\n' >&2\nexit 3\n")
@@ -371,7 +405,10 @@ def test_compile_failure_without_an_error_line_reports_the_first_300_characters(
 
 def test_export_target_must_end_in_fmu(tmp_path, monkeypatch):
     """A target without the .fmu suffix is refused before anything is built or written; the
-    suffix check ignores case (compile and validation faked: no C build)."""
+    suffix check ignores case (compile and validation faked: no C build).
+
+    Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py.
+    """
     built: list[Path] = []
 
     def fake_compile(main: Path, output: Path) -> Path:
@@ -394,7 +431,10 @@ def test_a_build_folder_is_this_live_process_s_for_the_stale_folder_cleaner(tmp_
     The build folder carries the builder's own pid, so a run starting during a build (here:
     the cleaner called in the middle of it) leaves it alone.  A random ``dmeda_fmu_*`` name
     could read as a dead pid (``dmeda_fmu_12_ab3x``) and be removed under the compiler, which
-    a parallel test run hit as "ld returned 1 exit status"."""
+    a parallel test run hit as "ld returned 1 exit status".
+
+    Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py.
+    """
     from dmeda_ctrl.io import clean_stale_fmu_folders
     from dmeda_ctrl.io.temporaries import _FMU_STALE
 
@@ -417,7 +457,10 @@ def test_a_build_folder_is_this_live_process_s_for_the_stale_folder_cleaner(tmp_
 
 def test_a_failed_link_names_the_linker_s_own_message(tmp_path):
     """collect2's "ld returned 1 exit status" says nothing of the cause: the message carries
-    the linker's line before it (here: the output folder vanished, as the race above did)."""
+    the linker's line before it (here: the output folder vanished, as the race above did).
+
+    Written against a mutation-run survivor of dmeda_ctrl/fmu/build.py.
+    """
     good = tmp_path / "good.c"
     good.write_text("int answer(void) { return 42; }\n")
     with pytest.raises(

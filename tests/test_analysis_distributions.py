@@ -37,12 +37,16 @@ U = np.array([1e-6, 0.1, 0.25, 0.5, 0.75, 0.9, 1 - 1e-6])
     ids=["normal", "uniform", "scale", "scale-negative-nominal", "loguniform"],
 )
 def test_values_are_the_quantile_functions_of_scipy_stats(dist, nominal, ppf):
+    """Written against a mutation-run survivor of analysis/distributions.py."""
     np.testing.assert_allclose(dist.values(U, nominal), ppf(U), rtol=1e-12, atol=1e-12)
 
 
 def test_design_points_at_0_and_1_are_clipped_to_finite_values():
     """u = 0 or 1 (a random design can give 0) maps 1e-12 inside (0, 1), so even the normal
-    quantile stays finite (about ±7 standard deviations)."""
+    quantile stays finite (about ±7 standard deviations).
+
+    Written against a mutation-run survivor of analysis/distributions.py.
+    """
     normal = Distribution("normal", 0.0, 1.0).values(np.array([0.0, 1.0]), 0.0)
     np.testing.assert_allclose(normal, stats.norm.ppf([1e-12, 1.0 - 1e-12]), rtol=1e-12)
     assert -7.1 < normal[0] < -7.0 < 7.0 < normal[1] < 7.1
@@ -67,10 +71,12 @@ def test_design_points_at_0_and_1_are_clipped_to_finite_values():
     ],
 )
 def test_the_worst_case_box(dist, nominal, box):
+    """Written against a mutation-run survivor of analysis/distributions.py."""
     assert dist.bounds(nominal) == pytest.approx(box, rel=1e-15)
 
 
 def test_a_distribution_prints_as_it_is_written():
+    """Written against a mutation-run survivor of analysis/distributions.py."""
     assert str(Distribution("normal", 20.0, 2.0)) == "normal(20, 2)"
     assert str(Distribution("loguniform", 0.001, 1e6)) == "loguniform(0.001, 1e+06)"
 
@@ -90,13 +96,17 @@ def test_a_distribution_prints_as_it_is_written():
     ],
 )
 def test_invalid_arguments_are_named(kind, a, b, match):
+    """Written against a mutation-run survivor of analysis/distributions.py."""
     with pytest.raises(ConfigError, match=match):
         Distribution(kind, a, b)
 
 
 def test_valid_edge_arguments_are_accepted():
     """A normal needs only std > 0 (its mean may be anything, also negative), the others only
-    low < high (negative lows too, except loguniform)."""
+    low < high (negative lows too, except loguniform).
+
+    Written against a mutation-run survivor of analysis/distributions.py.
+    """
     assert Distribution("normal", -3.0, 1e-9).bounds(0.0) == pytest.approx((-3.0, -3.0), abs=1e-8)
     assert Distribution("uniform", -2.0, -1.0).bounds(0.0) == (-2.0, -1.0)
     assert Distribution("scale", -1.0, 1.0).bounds(2.0) == (-2.0, 2.0)
@@ -104,6 +114,7 @@ def test_valid_edge_arguments_are_accepted():
 
 
 def test_unknown_kinds_suggest_the_nearest_and_list_the_valid_ones():
+    """Written against a mutation-run survivor of analysis/distributions.py."""
     valid = "valid: " + ", ".join(DISTRIBUTIONS)
     with pytest.raises(
         ConfigError, match=r"^unknown distribution 'unifrom'; did you mean 'uniform'\? "
@@ -116,6 +127,7 @@ def test_unknown_kinds_suggest_the_nearest_and_list_the_valid_ones():
 
 
 def test_the_specification_grammar():
+    """Written against a mutation-run survivor of analysis/distributions.py."""
     assert parse_distribution("mass=normal(20,2)") == ("mass", Distribution("normal", 20.0, 2.0))
     assert parse_distribution("  friction_theta = uniform( 1.5 , 2.5 )  ") == (
         "friction_theta",
@@ -142,11 +154,13 @@ def test_the_specification_grammar():
     ],
 )
 def test_malformed_arguments(text, match):
+    """Written against a mutation-run survivor of analysis/distributions.py."""
     with pytest.raises(ConfigError, match=match):
         parse_distribution(text)
 
 
 def test_a_list_keeps_its_order_and_names_each_parameter_once():
+    """Written against a mutation-run survivor of analysis/distributions.py."""
     out = parse_distribution_list(["b=normal(0,1)", "a=uniform(0,1)", "c=scale(0.5,2)"])
     assert list(out) == ["b", "a", "c"]
     assert out["c"] == Distribution("scale", 0.5, 2.0)

@@ -1,4 +1,4 @@
-"""Tests written against mutants of ``dmeda_ctrl/io/inputs.py`` (docs/testing.rst).
+"""Bounded reads of input files (``dmeda_ctrl/io/inputs.py``).
 
 The boundaries of the size limit (exactly at the limit is allowed), the error class and
 message of every refusal, a file that is larger than its ``stat`` says (``/proc``), and a
@@ -21,6 +21,7 @@ class _MyError(Exception):
 
 
 def test_the_limit_is_inclusive(tmp_path, monkeypatch):
+    """Written against a mutation-run survivor of dmeda_ctrl/io/inputs.py."""
     f = tmp_path / "f"
     f.write_bytes(b"abcde")
     assert read_bytes_file(f, limit=5) == b"abcde"
@@ -36,7 +37,10 @@ def test_the_limit_is_inclusive(tmp_path, monkeypatch):
 
 
 def test_a_file_larger_than_its_stat_is_cut_at_the_limit():
-    """``/proc`` files report size 0: the read itself stops at limit + 1 bytes and refuses."""
+    """``/proc`` files report size 0: the read itself stops at limit + 1 bytes and refuses.
+
+    Written against a mutation-run survivor of dmeda_ctrl/io/inputs.py.
+    """
     data = read_bytes_file("/proc/self/status", limit=100_000)
     assert len(data) > 20
     assert read_bytes_file("/proc/self/status", limit=len(data) + 50)[:4] == data[:4]
@@ -47,6 +51,7 @@ def test_a_file_larger_than_its_stat_is_cut_at_the_limit():
 
 
 def test_refusals_raise_the_given_error(tmp_path):
+    """Written against a mutation-run survivor of dmeda_ctrl/io/inputs.py."""
     f = tmp_path / "plain"
     f.write_text("x")
     cases = [
@@ -61,6 +66,7 @@ def test_refusals_raise_the_given_error(tmp_path):
 
 
 def test_a_fifo_swapped_in_after_the_stat_is_refused_without_blocking(tmp_path, monkeypatch):
+    """Written against a mutation-run survivor of dmeda_ctrl/io/inputs.py."""
     fifo, regular = tmp_path / "fifo", tmp_path / "regular"
     os.mkfifo(fifo)
     regular.write_text("x")
@@ -73,6 +79,7 @@ def test_a_fifo_swapped_in_after_the_stat_is_refused_without_blocking(tmp_path, 
 
 
 def test_text_and_json_files(tmp_path):
+    """Written against a mutation-run survivor of dmeda_ctrl/io/inputs.py."""
     f = tmp_path / "t.json"
     f.write_text('{"a": [1, 2.5]}', encoding="utf-8")
     assert read_text_file(f, limit=15) == '{"a": [1, 2.5]}'
@@ -92,6 +99,7 @@ def test_text_and_json_files(tmp_path):
 
 
 def test_loads_json_errors_name_what_was_parsed():
+    """Written against a mutation-run survivor of dmeda_ctrl/io/inputs.py."""
     assert loads_json(b'{"x": null}') == {"x": None}
     with pytest.raises(_MyError, match="reply is not valid JSON: not UTF-8 text"):
         loads_json(b'{"a": "\xff\xfe\xfd"}', "reply", _MyError)
@@ -102,6 +110,44 @@ def test_loads_json_errors_name_what_was_parsed():
 
 
 def test_a_read_that_fails_is_a_one_line_error():
-    """``/proc/self/mem`` is a regular file whose read at offset 0 fails (EIO)."""
+    """``/proc/self/mem`` is a regular file whose read at offset 0 fails (EIO).
+
+    Written against a mutation-run survivor of dmeda_ctrl/io/inputs.py.
+    """
     with pytest.raises(_MyError, match="cannot read memory '/proc/self/mem': Input/output error"):
         read_bytes_file("/proc/self/mem", "memory", _MyError)
+
+
+# -- Bounded reads ---------------------------------------------------------------------------------
+
+
+# --------------------------------------------------------------------------- inputs
+def test_read_bytes_file_refuses_special_files(tmp_path):
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(ConfigError, match="not a regular file"):
+        read_bytes_file(fifo, "map file")  # must not block
+    with pytest.raises(ConfigError, match="not a regular file"):
+        read_bytes_file("/dev/zero", "reference file")
+    with pytest.raises(ConfigError, match="is a folder"):
+        read_bytes_file(tmp_path)
+    with pytest.raises(ConfigError, match="does not exist"):
+        read_bytes_file(tmp_path / "nope")
+
+
+def test_read_bytes_file_size_limit(tmp_path, monkeypatch):
+    f = tmp_path / "big"
+    f.write_bytes(b"x" * 2000)
+    monkeypatch.setenv("DMEDA_MAX_INPUT_BYTES", "1000")
+    with pytest.raises(ConfigError, match="more than the limit of 1000.*DMEDA_MAX_INPUT_BYTES"):
+        read_bytes_file(f)
+    assert read_bytes_file(f, limit=5000) == b"x" * 2000
+
+
+def test_deeply_nested_json_is_not_valid_json(tmp_path):
+    with pytest.raises(ConfigError, match="not valid JSON: nested too deeply"):
+        loads_json("[" * 100000 + "]" * 100000, "scenario")
+    f = tmp_path / "x.json"
+    f.write_text('{"a": ')
+    with pytest.raises(ConfigError, match=r"JSON file '.*x.json' is not valid JSON: .* line 1"):
+        read_json_file(f)

@@ -1,4 +1,4 @@
-"""Tests written against mutants of ``dmeda_ctrl/io/jsonio.py`` (docs/testing.rst).
+"""Strict JSON and the versions block (``dmeda_ctrl/io/jsonio.py``).
 
 Cross-check: the converted value parsed back by the standard library's ``json`` equals
 the expected plain-Python value, type by type.
@@ -22,10 +22,12 @@ from dmeda_ctrl.io.jsonio import JSON_SCHEMA, dumps_json, to_jsonable, versions
 
 
 def test_schema_version_is_one():
+    """Written against a mutation-run survivor of dmeda_ctrl/io/jsonio.py."""
     assert JSON_SCHEMA == 1
 
 
 def test_versions_name_each_package_or_none():
+    """Written against a mutation-run survivor of dmeda_ctrl/io/jsonio.py."""
     v = versions()
     assert list(v) == ["dmeda_ctrl", "casadi", "control", "fmpy", "numpy", "scipy", "python"]
     assert v["dmeda_ctrl"] == __version__ and v["python"] == platform.python_version()
@@ -34,6 +36,7 @@ def test_versions_name_each_package_or_none():
 
 
 def test_versions_come_from_the_module_then_the_dist_info_then_metadata(monkeypatch, tmp_path):
+    """Written against a mutation-run survivor of dmeda_ctrl/io/jsonio.py."""
     import types
 
     monkeypatch.setitem(sys.modules, "casadi", types.SimpleNamespace(__version__="7.7"))
@@ -68,6 +71,7 @@ def test_versions_come_from_the_module_then_the_dist_info_then_metadata(monkeypa
     [(1.5, 1.5), (-0.0, -0.0), (math.inf, "inf"), (-math.inf, "-inf"), (math.nan, None), (1e308, 1e308)],
 )
 def test_floats_follow_the_infinity_convention(value, expected):
+    """Written against a mutation-run survivor of dmeda_ctrl/io/jsonio.py."""
     for v in (value, np.float64(value), np.float32(value) if abs(value) < 1e38 else value):
         out = to_jsonable(v)
         assert out == expected or (expected is None and out is None)
@@ -83,6 +87,7 @@ class _Thing:
 
 
 def test_containers_numpy_paths_and_to_dict():
+    """Written against a mutation-run survivor of dmeda_ctrl/io/jsonio.py."""
     obj = {
         1: np.arange(3, dtype=np.int32),
         "m": np.array([[1.5, np.nan], [np.inf, -2.0]]),
@@ -112,6 +117,23 @@ def test_containers_numpy_paths_and_to_dict():
 
 
 def test_dumps_json_is_strict_and_indents_on_request():
+    """Written against a mutation-run survivor of dmeda_ctrl/io/jsonio.py."""
     assert dumps_json({"a": [1, 2]}) == '{"a": [1, 2]}'
     assert dumps_json({"a": 1}, indent=2) == '{\n  "a": 1\n}'
     assert dumps_json([math.nan, math.inf]) == '[null, "inf"]'
+
+
+# -- Strict JSON and the versions block ------------------------------------------------------------
+
+
+# --------------------------------------------------------------------------- JSON
+def test_dumps_json_strict_with_explicit_infinity():
+    text = dumps_json({"x": np.float64(1.0), "a": np.arange(3), "inf": float("inf"), "nan": np.nan})
+    assert text == '{"x": 1.0, "a": [0, 1, 2], "inf": "inf", "nan": null}'
+    assert to_jsonable([-np.inf, complex(1.0, np.inf)]) == ["-inf", [1.0, "inf"]]
+
+
+def test_versions_block():
+    v = versions()
+    assert set(v) >= {"dmeda_ctrl", "casadi", "control", "fmpy", "numpy"}
+    assert v["numpy"] == np.__version__
