@@ -56,3 +56,56 @@ def test_changed_lines_are_the_added_and_modified_lines_of_the_work_tree(tmp_pat
     assert runner.changed_lines("HEAD", "other.py") == set()
     with pytest.raises(SystemExit, match="git diff no-such-rev failed"):
         runner.changed_lines("no-such-rev", "m.py")
+
+
+def _touch(root: Path, *names: str) -> None:
+    for name in names:
+        (root / name).parent.mkdir(parents=True, exist_ok=True)
+        (root / name).write_text("")
+
+
+def test_a_module_s_tests_are_found_by_its_name(tmp_path):
+    """``P/M.py`` -> ``tests/test_P_M.py`` and its topic files ``test_P_M_TOPIC.py``, but not
+    the test file of a sibling module ``M_TOPIC.py``; ``dmeda_ctrl/M.py`` -> ``test_core_M.py``
+    (a leading underscore dropped); the extra files come after the module's own."""
+    runner = _runner()
+    _touch(
+        tmp_path,
+        "analysis/observer.py",
+        "analysis/observer_sim.py",
+        "dmeda_ctrl/_lazy.py",
+        "dmeda_ctrl/io/files.py",
+        "tests/test_analysis_observer.py",
+        "tests/test_analysis_observer_grid.py",
+        "tests/test_analysis_observer_sim.py",
+        "tests/test_analysis_observer_sim_edges.py",
+        "tests/test_core_lazy.py",
+        "tests/test_io_files.py",
+    )
+    assert runner.own_tests("analysis/observer.py", tmp_path) == [
+        "tests/test_analysis_observer.py",
+        "tests/test_analysis_observer_grid.py",
+    ]
+    assert runner.own_tests("analysis/observer_sim.py", tmp_path) == [
+        "tests/test_analysis_observer_sim.py",
+        "tests/test_analysis_observer_sim_edges.py",
+    ]
+    assert runner.own_tests("dmeda_ctrl/_lazy.py", tmp_path) == ["tests/test_core_lazy.py"]
+    assert runner.own_tests("dmeda_ctrl/io/files.py", tmp_path) == ["tests/test_io_files.py"]
+    assert runner.own_tests("dmeda_ctrl/io/folders.py", tmp_path) == []
+    assert runner.own_name("dmeda_ctrl/io/folders.py") == "tests/test_io_folders.py"
+    assert runner.test_files("models/eso.py", tmp_path) == ["tests/test_models_adrc.py"]
+
+
+def test_every_covered_module_has_its_own_test_file_and_every_extra_exists():
+    """A renamed module or test file that breaks the naming rule fails here, not in a mutation run."""
+    runner = _runner()
+    root = runner.ROOT
+    for module in runner.MODULES:
+        assert (root / module).is_file(), module
+        assert (root / runner.own_name(module)).is_file(), module
+    for module, extra in runner.EXTRA_TESTS.items():
+        assert module in runner.MODULES, module
+        for name in extra:
+            assert (root / name).is_file(), (module, name)
+            assert name not in runner.own_tests(module), (module, name)

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.termination import Termination, termination
+from dmeda_ctrl.termination import Stagnation, Termination, termination
 
 _LIMIT = st.none() | st.integers(1, 50)
 
@@ -72,3 +72,12 @@ def test_keyword_factory():
 def test_invalid_rules_are_refused(kwargs, message):
     with pytest.raises(ConfigError, match=message):
         Termination(**kwargs)
+
+
+def test_stagnation_counter_by_hand():
+    s = Stagnation(0.5)
+    # inf -> 10 counts; 9.8 and 9.6 are within 0.5 of the anchor 10; 9.4 is 0.6 below it
+    assert [s.update(b) for b in (10.0, 9.8, 9.6, 9.4, 9.4, math.inf)] == [0, 1, 2, 0, 1, 2]
+    assert s.anchor == 9.4
+    assert Stagnation(0.0, best=3.0).update(3.0) == 1  # no change is no improvement
+    assert Stagnation(0.0, best=3.0).update(2.999) == 0

@@ -241,7 +241,7 @@ def test_simulator_is_cached_by_identity_and_content(monkeypatch):
 # signal against ``simulate``'s series (also with a decimation that does not divide the chunk),
 # a divergence the monitor finds in the middle of a run, the parameter and seed rules, the
 # groups and threads a batch chooses, the result's rows and its metric lookup (the workers'
-# stop on a failure or an interrupt is in ``test_models_batch.py``).
+# stop on a failure or an interrupt is above).
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from dmeda_ctrl.planners.antwalk import heuristic_log_eta
+from dmeda_ctrl.planners.antwalk import Colony, evaporate_deposit, heuristic_log_eta
 from dmeda_ctrl.planners.grid import grid_map, octile_distance
 
 
@@ -681,3 +681,35 @@ def test_a_shortcut_of_any_legal_walk_rasterises():
                 assert all(b in s for b, s in zip(cells[1:], steps))
                 checked += 1
     assert checked > 1000
+
+
+# -- Pheromone updates, exact values ---------------------------------------------------------------
+
+
+# --------------------------------------------------------------------------- MMAS update
+def test_evaporate_deposit_exact_values():
+    # τ ← (1−ρ)τ + Δ on the path's edges, then clamp to [τ_min, τ_max]
+    tau = np.array([[0.5, 0.9], [0.35, 0.2], [1.0, 0.6]])
+    path = np.array([0, 1, 2], dtype=np.int32)
+    dirs = np.array([1, 0, 0], dtype=np.int8)  # edges (0, 1) and (1, 0)
+    evaporate_deposit(tau, 0.2, path, dirs, 3, 0.1, 0.3, 1.0)
+    expected = np.array([[0.4, 0.82], [0.38, 0.3], [0.8, 0.48]])  # 0.16 -> τ_min = 0.3
+    np.testing.assert_allclose(tau, expected, rtol=0, atol=1e-12)
+
+
+def test_mmas_update_bounds_from_the_global_best():
+    grid = grid_map(np.zeros((1, 3)))
+    colony = Colony(grid, 0, 2, "goal", 0.1, 1, 1.0)
+    colony.best_length = 2.0
+    path = np.array([0, 1, 2], dtype=np.int32)
+    dirs = np.array(
+        [int(np.flatnonzero(grid.neighbours[0] == 1)[0]), int(np.flatnonzero(grid.neighbours[1] == 2)[0]), 0],
+        dtype=np.int8,
+    )
+    tau_min, tau_max = colony.mmas_update(path, dirs, 2.0, rho=0.25, q=1.0, ratio=4.0)
+    assert tau_max == pytest.approx(1.0 / (0.25 * 2.0)) and tau_min == pytest.approx(tau_max / 4.0)
+    # every edge: 0.75 * 1 = 0.75 (inside [0.5, 2]); path edges + Q/L = 0.5 -> 1.25
+    on_path = np.zeros_like(colony.tau, dtype=bool)
+    on_path[[0, 1], dirs[:2]] = True
+    np.testing.assert_allclose(colony.tau[on_path], 1.25, atol=1e-12)
+    np.testing.assert_allclose(colony.tau[~on_path], 0.75, atol=1e-12)

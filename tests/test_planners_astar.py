@@ -135,7 +135,7 @@ def test_ties_in_f_go_to_the_larger_g():
 #
 # A* is checked by the textbook properties of best-first search with a consistent heuristic,
 # computed independently of the planner: scipy's Dijkstra on a graph built cell by cell
-# (:func:`test_planners_astar.independent_adjacency`) gives the exact distance from the start,
+# (:func:`independent_adjacency` above) gives the exact distance from the start,
 # the octile distance is computed here from its definition (sorted coordinate differences),
 # and then A* must expand every cell with ``g + h < C*`` and no cell with ``g + h > C*``
 # (``C*`` the optimum), Dijkstra every cell closer than ``C*`` and none farther.

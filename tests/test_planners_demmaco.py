@@ -16,9 +16,12 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from scipy.ndimage import binary_dilation
+from test_planners_base import _open_problem
 
 from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.planners import demmaco
+from dmeda_ctrl.planners import astar, demmaco
+from dmeda_ctrl.planners.antwalk import Colony
 from dmeda_ctrl.planners.base import PlanningProblem, planner
 from dmeda_ctrl.planners.demmaco import DEMMACOOptions
 from dmeda_ctrl.planners.grid import grid_map
@@ -532,14 +535,6 @@ def test_de_stagnation_restarts_at_every_small_improvement():
 
 
 # -- From the mutation run of planners/demmaco.py --------------------------------------------------
-# Tests written from mutation testing of the planners (``.ci/mutation planners/...``).
-#
-# A* is checked by the textbook properties of best-first search with a consistent heuristic,
-# computed independently of the planner: scipy's Dijkstra on a graph built cell by cell
-# (:func:`test_planners_astar.independent_adjacency`) gives the exact distance from the start,
-# the octile distance is computed here from its definition (sorted coordinate differences),
-# and then A* must expand every cell with ``g + h < C*`` and no cell with ``g + h > C*``
-# (``C*`` the optimum), Dijkstra every cell closer than ``C*`` and none farther.
 
 
 # ------------------------------------------------------------------ DE-MMACO
@@ -684,3 +679,42 @@ def test_de_generations_without_a_budget_and_stagnation(monkeypatch):
         corridor, seed=0
     )
     assert res.iterations == 2 and res.length == pytest.approx(9.0, abs=1e-12)  # nothing to improve
+
+
+# -- The default planner uses no whole-map information ---------------------------------------------
+
+
+def _dilate(mask: np.ndarray, shape: tuple[int, ...], radius: int) -> np.ndarray:
+    return binary_dilation(mask.reshape(shape), np.ones((2 * radius + 1,) * len(shape), bool)).ravel()
+
+
+# --------------------------------------------------------------------------- information
+def test_default_demmaco_reads_only_cells_near_the_ants(monkeypatch):
+    """Every cell the heuristic or the local search reads is within the window of a cell an
+    ant visited; the total is a small part of the map (a hidden whole-map search fails this)."""
+    colonies: list[Colony] = []
+    real = demmaco.new_colony
+
+    def spy(*args, **kwargs):
+        colonies.append(real(*args, **kwargs))
+        return colonies[-1]
+
+    monkeypatch.setattr(demmaco, "new_colony", spy)
+    problem = _open_problem()
+    algo = planner("de-mmaco")
+    assert algo.options.heuristic == "detour" and algo.options.local_search == "window"
+    res = algo.solve(problem, seed=0)
+    assert res.found and len(colonies) == 1
+    colony, grid = colonies[0], problem.grid
+    reads = colony.read_cells()
+    assert not reads["heuristic"].any(), "the default heuristic must read no map cell"
+    assert reads["local_search"].any(), "the local search ran"
+    visited = reads["walk"].copy()
+    visited[problem.goal_index] = True  # the walk stops on the goal without reading its row
+    window = _dilate(visited, grid.shape, algo.options.ls_radius)
+    outside = reads["local_search"] & ~window
+    assert not outside.any(), f"{outside.sum()} cells read outside the window of the ants' cells"
+    everything = reads["walk"] | reads["heuristic"] | reads["local_search"]
+    reachable = np.isfinite(astar.cost_to_go(grid, problem.goal_index)).sum()
+    assert everything.sum() < 0.25 * reachable
+    assert res.info["cells_read"] == {k: int(v.sum()) for k, v in reads.items()}

@@ -20,7 +20,7 @@ from dmeda_ctrl.planners.astar import astar_search
 from dmeda_ctrl.planners.base import PlanningProblem, planner
 from dmeda_ctrl.planners.grid import grid_map, octile_distance
 from dmeda_ctrl.planners.localsearch import MAX_RADIUS
-from dmeda_ctrl.planners.mmas import MMASOptions, MMASPlanner, mmas_iteration, new_colony
+from dmeda_ctrl.planners.mmas import MMASOptions, MMASPlanner, mmas_episode, mmas_iteration, new_colony
 
 
 def _corridor(n: int = 12) -> PlanningProblem:
@@ -365,14 +365,6 @@ def test_mmas_stagnation_restarts_at_every_small_improvement():
 
 
 # -- From the mutation run of planners/mmas.py -----------------------------------------------------
-# Tests written from mutation testing of the planners (``.ci/mutation planners/...``).
-#
-# A* is checked by the textbook properties of best-first search with a consistent heuristic,
-# computed independently of the planner: scipy's Dijkstra on a graph built cell by cell
-# (:func:`test_planners_astar.independent_adjacency`) gives the exact distance from the start,
-# the octile distance is computed here from its definition (sorted coordinate differences),
-# and then A* must expand every cell with ``g + h < C*`` and no cell with ``g + h > C*``
-# (``C*`` the optimum), Dijkstra every cell closer than ``C*`` and none farther.
 
 
 # ------------------------------------------------------------------ MMAS
@@ -531,3 +523,27 @@ def test_mmas_options_are_checked(change, message):
     """Written against a mutation-run survivor of planners/mmas.py."""
     with pytest.raises(ConfigError, match=message):
         _mmas(**change)
+
+
+# -- A long episode --------------------------------------------------------------------------------
+
+
+def test_long_mmas_episode_reaches_tau_min_with_the_expected_contrast():
+    rng = np.random.default_rng(0)
+    blocked = rng.random((12, 12)) < 0.15
+    blocked[0, 0] = blocked[-1, -1] = False
+    grid = grid_map(blocked)
+    problem = PlanningProblem(grid, (0, 0), (11, 11))
+    if not astar_search(grid, 0, grid.n_cells - 1).found:  # pragma: no cover - seed fixed
+        pytest.skip("map not connected")
+    o = planner("mmas", deposit="global", tau_ratio=20.0, rho=0.2).options
+    colony = new_colony(problem, o, 5, o.rho, None)
+    mmas_episode(colony, 80, 5, (o.alpha, o.beta, o.rho, o.q0), o, np.random.default_rng(1))
+    tau_max = o.q / (o.rho * colony.best_length)
+    tau_min = tau_max / o.tau_ratio
+    # (1 − 0.2)^80 ≈ 2e-8: every edge off the best path has decayed to the clamp τ_min
+    assert colony.tau.min() == pytest.approx(tau_min, rel=1e-9)
+    assert np.mean(np.isclose(colony.tau, tau_min, rtol=1e-9)) > 0.9
+    bp, bd = colony.best_path, colony.best_dirs
+    np.testing.assert_allclose(colony.tau[bp[:-1], bd[:-1]], tau_max, rtol=1e-9)
+    assert colony.tau.max() / colony.tau.min() == pytest.approx(o.tau_ratio, rel=1e-9)

@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import filecmp
 import json
-import math
 
-import numpy as np
 import pytest
 
 from dmeda_ctrl.bench.experiments import ALL, run_bench
-from dmeda_ctrl.bench.results import mean_std, wilcoxon_p
-from dmeda_ctrl.bench.runner import Executor, task_seeds
+from dmeda_ctrl.bench.runner import Executor
 from dmeda_ctrl.errors import ConfigError
 
 FIGURES = (
@@ -121,31 +118,6 @@ def test_dask_local_cluster_equals_process_pool(quick_all, tmp_path):
         assert filecmp.cmp(out / f, tmp_path / "dask" / f, shallow=False)
 
 
-def test_task_seeds_spawned_and_stable():
-    s = task_seeds(0, "table2/noise", 20)
-    assert s == task_seeds(0, "table2/noise", 20)
-    assert task_seeds(0, "table2/noise", 5) == s[:5]  # prefix-stable: independent of the count
-    assert len(set(s)) == 20
-    assert s != task_seeds(1, "table2/noise", 20) and s != task_seeds(0, "table2/square", 20)
-    with pytest.raises(ConfigError, match="seed must be a non-negative integer"):
-        task_seeds(-1, "x", 2)
-
-
-def test_statistics_helpers():
-    m, s, n = mean_std([1.0, 2.0, None, float("nan"), 3.0])
-    assert (m, n) == (2.0, 3) and s == pytest.approx(1.0)
-    assert math.isnan(mean_std([None])[0])
-    rng = np.random.default_rng(0)
-    x = rng.normal(size=20)
-    assert wilcoxon_p(x + 1.0, x) < 1e-4  # a clear shift
-    assert wilcoxon_p(x, x) == 1.0
-    assert wilcoxon_p([1.0], [2.0]) is None
-    from scipy.stats import wilcoxon
-
-    y = x + rng.normal(scale=0.5, size=20)
-    assert wilcoxon_p(y, x) == pytest.approx(wilcoxon(y, x).pvalue)
-
-
 def test_bad_input(cli, tmp_path):
     proc = cli("bench", "fig99", "--out", str(tmp_path / "x"))
     assert proc.returncode == 2 and "invalid choice" in proc.stderr
@@ -158,12 +130,3 @@ def test_bad_input(cli, tmp_path):
         run_bench(["fig12"], tmp_path / "y")
     with pytest.raises(ConfigError, match="executor must be one of"):
         Executor("threads")
-
-
-def test_bench_rejects_config_instead_of_ignoring_it(cli, tmp_path):
-    cfg = tmp_path / "c.toml"
-    cfg.write_text("[robot]\nmass = 25.0\n")
-    proc = cli("bench", "fig9", "--quick", "--config", str(cfg), "--out", str(tmp_path / "out"))
-    assert proc.returncode == 2
-    assert "--config is not supported" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
-    assert not (tmp_path / "out").exists()

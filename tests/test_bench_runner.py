@@ -19,7 +19,9 @@ import pytest
 
 from dmeda_ctrl.bench import continuous, runner
 from dmeda_ctrl.bench.results import BenchContext
+from dmeda_ctrl.bench.runner import task_seeds
 from dmeda_ctrl.cli import build_parser
+from dmeda_ctrl.errors import ConfigError
 
 
 def _in_terminal(args: list[str], timeout: float = 600) -> tuple[int, str]:
@@ -114,3 +116,13 @@ def test_workers_help_states_the_default() -> None:
     text = _help("--workers")
     default = int(re.search(r"default (\d+)", text).group(1))
     assert build_parser().parse_args(["bench", "table1", "--out", "x"]).workers == default
+
+
+def test_task_seeds_spawned_and_stable():
+    s = task_seeds(0, "table2/noise", 20)
+    assert s == task_seeds(0, "table2/noise", 20)
+    assert task_seeds(0, "table2/noise", 5) == s[:5]  # prefix-stable: independent of the count
+    assert len(set(s)) == 20
+    assert s != task_seeds(1, "table2/noise", 20) and s != task_seeds(0, "table2/square", 20)
+    with pytest.raises(ConfigError, match="seed must be a non-negative integer"):
+        task_seeds(-1, "x", 2)

@@ -10,9 +10,19 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dmeda_ctrl.errors import ConfigError, MapError
+from dmeda_ctrl.planners import antwalk, astar
 from dmeda_ctrl.planners.astar import astar_search
-from dmeda_ctrl.planners.base import PLANNERS, PlanningProblem, PlanResult, Termination, planner
+from dmeda_ctrl.planners.base import (
+    ORACLE,
+    ORACLE_LABEL,
+    PLANNERS,
+    PlanningProblem,
+    PlanResult,
+    Termination,
+    planner,
+)
 from dmeda_ctrl.planners.grid import grid_map
+from dmeda_ctrl.termination import Stagnation
 
 ALL = sorted(PLANNERS)
 FAST = {
@@ -227,3 +237,102 @@ def test_mmas_pheromone_stays_within_bounds():
     # the best path's edges carry more pheromone than the average edge
     bp, bd = colony.best_path, colony.best_dirs
     assert colony.tau[bp[:-1], bd[:-1]].mean() > colony.tau.mean()
+
+
+# -- Termination.stagnation_tol in every planner: only improvements larger than the
+# threshold (on the best at the last counted improvement) reset the stagnation count.
+
+
+def _entries(history: list[float], first: float, stagnation: int, tol: float, cap: int) -> int:
+    """History entries a run must have: it stops after the first iteration that makes
+    *stagnation* consecutive ones without an improvement larger than *tol* (else at *cap*)."""
+    counter = Stagnation(max(tol, 1e-12), first)
+    for k, best in enumerate(history, 1):
+        if counter.update(best) >= stagnation:
+            return k
+    return cap
+
+
+# weak settings (few ants, no local search), so that runs improve by sub-cell steps
+_ANTS = {"n_ants": 3, "local_search": "none", "q0": 0.2, "beta": 1.0}
+
+
+# (planner, options, offset): DE-MMACO's history starts with its initial population's best
+@pytest.mark.parametrize(
+    "name, options, offset",
+    [
+        ("mmas", _ANTS, 0),
+        ("iaco", _ANTS, 0),
+        ("psorrt", {"particles": 3, "local_search": "none"}, 0),
+        ("de-mmaco", {"population": 4, "n_ants": 2, "local_search": "none"}, 1),
+    ],
+)
+def test_every_planner_honours_stagnation_tol(name, options, offset):
+    earlier = 0
+    for size, seed in [(n, s) for n in (18, 24) for s in range(4)]:
+        rng = np.random.default_rng(seed)
+        blocked = rng.random((size, size)) < 0.25
+        blocked[0, 0] = blocked[-1, -1] = False
+        problem = PlanningProblem(grid_map(blocked), (0, 0), (size - 1, size - 1))
+        term = {"max_iterations": 30, "stagnation": 2, "stagnation_tol": 1.0}
+        res = planner(name, termination=term, **options).solve(problem, seed=seed)
+        assert res.found, (name, size, seed)
+        h = list(res.history)
+        first = h[0] if offset else math.inf
+        assert len(h) == _entries(h[offset:], first, 2, 1.0, 30) + offset, (name, size, seed)
+        assert res.iterations == len(h) - offset
+        free = planner(name, termination={**term, "stagnation_tol": 0.0}, **options).solve(problem, seed=seed)
+        assert list(free.history[: len(h)]) == h  # same run: the threshold only moves the stop
+        earlier += len(h) < len(free.history)
+    assert earlier > 0, name  # some run tells the two rules apart
+
+
+# -- No whole-map information but the oracle's; the walk budget ------------------------------------
+
+
+def _open_problem(size: int = 120, density: float = 0.05, seed: int = 3) -> PlanningProblem:
+    rng = np.random.default_rng(seed)
+    blocked = rng.random((size, size)) < density
+    start, goal = (size // 12, size // 10), (3 * size // 8, size // 4)
+    blocked[start[1], start[0]] = blocked[goal[1], goal[0]] = False
+    return PlanningProblem(grid_map(blocked), start, goal)
+
+
+def test_default_planners_never_call_a_whole_map_search(monkeypatch):
+    def forbidden(*args, **kwargs):
+        raise AssertionError("whole-map search called")
+
+    for module in (astar, antwalk):
+        monkeypatch.setattr(module, "cost_to_go", forbidden)
+    monkeypatch.setattr(astar, "astar_search", forbidden)
+    problem = _open_problem(size=40)
+    for name in ("de-mmaco", "mmas", "iaco"):
+        assert planner(name).solve(problem, seed=1).found
+    with pytest.raises(AssertionError, match="whole-map search called"):
+        planner("de-mmaco", heuristic=ORACLE).solve(problem, seed=1)
+
+
+def test_oracle_reads_the_whole_map_and_is_labelled():
+    problem = _open_problem(size=40)
+    res = planner("de-mmaco", heuristic="field").solve(problem, seed=0)  # old name, same oracle
+    reachable = int(np.isfinite(astar.cost_to_go(problem.grid, problem.goal_index)).sum())
+    assert res.heuristic == ORACLE and res.info["cells_read"]["heuristic"] == reachable
+    for name in ("de-mmaco", "mmas", "iaco"):
+        assert planner(name).options.heuristic != ORACLE, "the oracle is never a default"
+    from dmeda_ctrl.bench.planning import config_label, configurations
+
+    labels = [c["label"] for c in configurations(("own", "paper", "oracle"))]
+    oracle = [lab for lab in labels if ORACLE in lab]
+    assert oracle and all(ORACLE_LABEL in lab for lab in oracle)
+    assert all(ORACLE_LABEL not in lab for lab in labels if ORACLE not in lab)
+    assert "paper" in config_label("iaco", {"heuristic": "local", "local_search": "none"})
+
+
+# --------------------------------------------------------------------------- budgets
+@pytest.mark.parametrize("name", [n for n in sorted(PLANNERS) if n != "astar"])
+def test_walk_budget_is_met_exactly(name):
+    problem = _open_problem(size=25, density=0.2)
+    for budget in (7, 25):
+        res = planner(name, termination=Termination(max_evaluations=budget)).solve(problem, seed=0)
+        assert res.info["walks"] == budget
+        assert res.info["trace_walks"][-1] == budget
