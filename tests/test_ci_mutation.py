@@ -1,4 +1,5 @@
-"""The mutation runner's ``--changed`` selection (``.ci/mutation``, the habit on a branch)."""
+"""The mutation runner (``.ci/mutation``): its ``--changed`` selection (the habit on a branch) and
+the rule that finds a module's test files by name."""
 
 from __future__ import annotations
 
