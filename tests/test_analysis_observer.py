@@ -10,6 +10,7 @@ import control
 import numpy as np
 import pytest
 from scipy import integrate, signal
+from test_analysis_loops import MINUS_3DB
 
 from dmeda_ctrl.analysis import observer as obs
 from dmeda_ctrl.analysis.observer import (
@@ -520,9 +521,6 @@ def test_recommendation_states_the_default_rules():
 
 
 # -- Written against the survivors of the mutation run of analysis/observer.py ---------------------
-
-
-MINUS_3DB = 10.0 ** (-3.0 / 20.0)
 
 
 @pytest.mark.parametrize("beta1,beta2", [(160.0, 110.0), (40.0, 400.0), (2.0, 100.0)])

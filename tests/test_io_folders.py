@@ -14,6 +14,7 @@ import stat
 from pathlib import Path
 
 import pytest
+from test_io_files import _names
 
 from dmeda_ctrl.errors import OutputPathError, OutputWriteError
 from dmeda_ctrl.io import (
@@ -27,10 +28,6 @@ from dmeda_ctrl.io import (
 )
 
 MARKER_LIMIT = 2**24  # bytes: a larger marker is not read
-
-
-def _names(folder: Path) -> list[str]:
-    return sorted(p.name for p in folder.iterdir())
 
 
 def _dmeda_folder(path: Path, files: tuple[str, ...] = ("a.txt",)) -> Path:

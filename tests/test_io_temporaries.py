@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from test_io_folders import _fail, _is_temp, _names, _stuck_unlink
 
 from dmeda_ctrl.errors import OutputPathError, OutputWriteError
 from dmeda_ctrl.io import (
@@ -25,38 +26,6 @@ from dmeda_ctrl.io import (
 )
 
 # -- From the mutation run of dmeda_ctrl/io/temporaries.py -----------------------------------------
-
-
-def _names(folder: Path) -> list[str]:
-    return sorted(p.name for p in folder.iterdir())
-
-
-def _fail(monkeypatch, name: str, when) -> None:
-    """Patch ``os.NAME`` to raise EIO when ``when(*args)`` is true."""
-    real = getattr(os, name)
-
-    def patched(*args, **kwargs):
-        if when(*args):
-            raise OSError(errno.EIO, "Input/output error", os.fspath(args[0]))
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(os, name, patched)
-
-
-def _is_temp(path) -> bool:
-    return ".dmeda-tmp-" in os.fspath(path)
-
-
-def _stuck_unlink(monkeypatch, stuck: str) -> None:
-    """``os.unlink`` of a file named *stuck* fails (as on a file the user may not remove)."""
-    real = os.unlink
-
-    def unlink(path, *args, **kwargs):
-        if os.fspath(path).endswith(stuck):
-            raise PermissionError(errno.EPERM, "Operation not permitted", os.fspath(path))
-        return real(path, *args, **kwargs)
-
-    monkeypatch.setattr(os, "unlink", unlink)
 
 
 # --------------------------------------------------------------------------- temporaries

@@ -16,8 +16,9 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from scipy.ndimage import binary_dilation
 from test_planners_base import _open_problem
+from test_planners_localsearch import _dilate
+from test_planners_mmas import _random_problem, _stagnation_stop
 
 from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.planners import astar, demmaco
@@ -342,13 +343,6 @@ def test_a_two_generation_schedule_ends_at_its_last_value(monkeypatch):
 # trials against the population they were built from.
 
 
-def _random_problem(seed: int, n: int, density: float) -> PlanningProblem:
-    rng = np.random.default_rng(seed)
-    blocked = rng.random((n, n)) < density
-    blocked[0, 0] = blocked[n - 1, n - 1] = False
-    return PlanningProblem(grid_map(blocked), (0, 0), (n - 1, n - 1))
-
-
 @pytest.mark.parametrize(
     "change",
     [
@@ -418,18 +412,6 @@ def test_de_options_normalise_names_and_document_defaults():
     o = DEMMACOOptions()
     assert (o.heuristic, o.local_search, o.deposit) == ("detour", "window", "iteration")
     assert o.epsilon == MMASOptions().epsilon  # "as in MMASOptions"
-
-
-def _stagnation_stop(history: list[float], stagnation: int, max_iterations: int) -> int:
-    """Length of the history a run must return: up to the first iteration with *stagnation*
-    consecutive iterations without improvement (a decrease of more than 1e-12, however
-    small), else *max_iterations*."""
-    since = 0
-    for it in range(1, len(history)):
-        since = 0 if history[it] < history[it - 1] - 1e-12 else since + 1
-        if since >= stagnation:
-            return it + 1
-    return max_iterations
 
 
 # --------------------------------------------------------------------------- DE schedule
@@ -682,10 +664,6 @@ def test_de_generations_without_a_budget_and_stagnation(monkeypatch):
 
 
 # -- The default planner uses no whole-map information ---------------------------------------------
-
-
-def _dilate(mask: np.ndarray, shape: tuple[int, ...], radius: int) -> np.ndarray:
-    return binary_dilation(mask.reshape(shape), np.ones((2 * radius + 1,) * len(shape), bool)).ravel()
 
 
 # --------------------------------------------------------------------------- information
