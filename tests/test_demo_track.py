@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from dmeda_ctrl.config import default_config
+from dmeda_ctrl.config import Config, default_config
 from dmeda_ctrl.demo import DemoContext, run_demo
 from dmeda_ctrl.demo.track import track_stage
 from dmeda_ctrl.reference_table import ReferenceTable
@@ -32,3 +32,26 @@ def test_track_stage_without_a_plan_tracks_the_circle(tmp_path):
     summary = track_stage(ctx)
     assert summary["reference"] == "circle" and summary["duration"] == 10.0
     assert summary["steady_position_error_max"] < 1e-2
+
+
+def test_demo_track_stage_tracks_the_planned_reference(tmp_path):
+    from dmeda_ctrl.demo import DemoContext
+    from dmeda_ctrl.demo.track import track_stage
+    from dmeda_ctrl.models.reference import circle_reference, save_reference
+
+    save_reference(circle_reference(), tmp_path / "reference.json", times=np.linspace(0.0, 4.0, 41))
+    ctx = DemoContext(
+        out=tmp_path,
+        config=Config(),
+        seed=1,
+        rng=np.random.default_rng(1),
+        quick=True,
+        results={"plan": {"reference": "reference.json"}},
+    )
+    summary = track_stage(ctx)
+    assert summary["files"] == ["tracking.png", "tracking.csv", "tracking.json"]
+    assert all((tmp_path / f).is_file() for f in summary["files"])
+    assert summary["reference"] == "reference" and summary["duration"] == pytest.approx(6.0)
+    assert summary["position_error_max"] < 0.05
+    saved = json.loads((tmp_path / "tracking.json").read_text())
+    assert saved["position_error_max"] == pytest.approx(summary["position_error_max"])

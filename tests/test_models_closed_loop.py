@@ -1,4 +1,4 @@
-"""Plant vs an independent solve_ivp model, closed-loop assembly, Jacobians, controller interface."""
+"""The closed loop (``models/closed_loop.py``): assembly, Jacobians, outputs, options, the controller interface."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from dmeda_ctrl.config import Config, ESOGains, RobotParameters
 from dmeda_ctrl.errors import ConfigError, ModelError
@@ -16,61 +15,9 @@ from dmeda_ctrl.models.closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoopOptions
 from dmeda_ctrl.models.disturbance import acceleration
 from dmeda_ctrl.models.plant import plant_model
 from dmeda_ctrl.models.reference import circle_reference, line_reference
-from dmeda_ctrl.models.velocity import (
-    VelocityControllerModel,
-    available_velocity_controllers,
-    get_velocity_controller,
-    velocity_controller_model,
-)
+from dmeda_ctrl.models.velocity import velocity_controller_model
 
 # ---------------------------------------------------------------- plant vs plain NumPy (d = 0 closed form)
-
-
-def _tau(t):
-    return np.array([0.4 * math.sin(1.3 * t) + 0.3, 0.25 * math.cos(0.7 * t) + 0.2 * math.sin(3.1 * t)])
-
-
-def _w(t):
-    return np.array([0.5 * math.sin(0.4 * t), -0.3, 0.2 * math.cos(t), 0.1 * math.sin(2 * t), 0.0])
-
-
-def _numpy_plant(t, s, prm: RobotParameters):
-    """The d = 0 closed form (docs/model.rst, "Robot model") in NumPy, independently of models/plant.py."""
-    x, y, th, v, w = s
-    tr, tl = _tau(t)
-    fx, fy, fth, av, aw = _w(t)
-    m, inertia, r, half = prm.mass, prm.inertia, prm.wheel_radius, prm.track_width / 2
-    qd = np.array([v * math.cos(th), v * math.sin(th), w])
-    fric = np.array(prm.friction) * np.tanh(qd / prm.friction_smoothing)
-    ex, ey, eth = np.array(prm.disturbance) + np.array([fx, fy, fth])
-    vdot = ((tr + tl) / r - math.cos(th) * (fric[0] + ex) - math.sin(th) * (fric[1] + ey)) / m + av
-    wdot = (half * (tr - tl) / r - (fric[2] + eth)) / inertia + aw
-    return [qd[0], qd[1], w, vdot, wdot]
-
-
-def test_plant_matches_independent_solve_ivp_over_10_s():
-    prm = RobotParameters()
-    plant = plant_model(prm)
-    s, t = ca.SX.sym("s", 5), ca.SX.sym("t")
-    tau = ca.vertcat(0.4 * ca.sin(1.3 * t) + 0.3, 0.25 * ca.cos(0.7 * t) + 0.2 * ca.sin(3.1 * t))
-    w = ca.vertcat(0.5 * ca.sin(0.4 * t), -0.3, 0.2 * ca.cos(t), 0.1 * ca.sin(2 * t), 0.0)
-    ode = plant.f(s, tau, plant.p0, w)
-    grid = list(np.linspace(0.5, 10.0, 20))
-    integ = ca.integrator(
-        "plant_check",
-        "cvodes",
-        {"x": s, "t": t, "ode": ode},
-        0.0,
-        grid,
-        {"reltol": 1e-12, "abstol": 1e-12, "max_num_steps": 10**6},
-    )
-    x0 = [0.1, -0.2, 0.3, 0.05, -0.02]
-    cas = np.asarray(integ(x0=x0)["xf"]).T
-    ref = solve_ivp(
-        _numpy_plant, (0.0, 10.0), x0, method="DOP853", t_eval=grid, rtol=1e-12, atol=1e-12, args=(prm,)
-    ).y.T
-    assert np.ptp(ref[:, 3]) > 0.1 and np.ptp(ref[:, 2]) > 0.1  # non-trivial motion
-    np.testing.assert_allclose(cas, ref, rtol=1e-6, atol=1e-6)
 
 
 # ---------------------------------------------------------------- closed loop assembly
@@ -179,25 +126,6 @@ def test_options_validation():
         closed_loop(disturbance_spec="sqare")
     with pytest.raises(ConfigError, match="mass must be > 0"):
         RobotParameters(mass=-1.0)
-
-
-def test_registry_and_unknown_controller():
-    assert available_velocity_controllers()[0] == "dme-da"
-    ctrl = get_velocity_controller("dme-da")
-    assert ctrl.param_names == ("kv", "komega") and ctrl.n_states == 0 and ctrl.uses_eso
-    with pytest.raises(ModelError, match=r"unknown controller 'foo'; valid controllers: dme-da"):
-        get_velocity_controller("foo")
-
-
-def test_velocity_controller_model_validates_sizes():
-    xc, y, vc, dvc, z, k = (
-        ca.SX.sym(n, s) for n, s in (("xc", 1), ("y", 2), ("vc", 2), ("dvc", 2), ("z", 4), ("k", 0))
-    )
-    bad = ca.Function("velocity_controller", [xc, y, vc, dvc, z, k], [y, ca.vertcat(xc, xc)])
-    with pytest.raises(ModelError, match="output 'xc_dot' has 2 entries, expected 1"):
-        VelocityControllerModel(name="bad", function=bad, state_names=("s",), x0=(0.0,))
-    with pytest.raises(ModelError, match="x0 has 2 entries for 1 states"):
-        velocity_controller_model("bad2", lambda *a: (a[1], a[0]), state_names=("s",), x0=(0.0, 1.0))
 
 
 def test_custom_stateful_controller_plugs_in():

@@ -1,13 +1,17 @@
-"""com_offset, the 12th plant parameter, is wired through the closed loop: the loop's
+"""The plant (``models/plant.py``) against an independent NumPy model, and com_offset, the 12th
+plant parameter, wired through the closed loop: the loop's
 parameter vector carries it, the plant, the ESO's known input and the controllers' nominal
 M̄ use it, and the error models stay consistent for d ≠ 0."""
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
+import casadi as ca
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 from dmeda_ctrl.analysis.error_models import tracking_error_model
 from dmeda_ctrl.config import Config, RobotParameters, default_config
@@ -66,3 +70,50 @@ def test_tunable_com_offset_equals_rebuilt_loop():
 def test_error_model_with_com_offset_is_an_equilibrium(omega_ref):
     lin = tracking_error_model(_config(0.1), v_ref=0.5, omega_ref=omega_ref)  # raises if not an equilibrium
     assert np.abs(lin.residual).max() < 1e-8
+
+
+def _tau(t):
+    return np.array([0.4 * math.sin(1.3 * t) + 0.3, 0.25 * math.cos(0.7 * t) + 0.2 * math.sin(3.1 * t)])
+
+
+def _w(t):
+    return np.array([0.5 * math.sin(0.4 * t), -0.3, 0.2 * math.cos(t), 0.1 * math.sin(2 * t), 0.0])
+
+
+def _numpy_plant(t, s, prm: RobotParameters):
+    """The d = 0 closed form (docs/model.rst, "Robot model") in NumPy, independently of models/plant.py."""
+    x, y, th, v, w = s
+    tr, tl = _tau(t)
+    fx, fy, fth, av, aw = _w(t)
+    m, inertia, r, half = prm.mass, prm.inertia, prm.wheel_radius, prm.track_width / 2
+    qd = np.array([v * math.cos(th), v * math.sin(th), w])
+    fric = np.array(prm.friction) * np.tanh(qd / prm.friction_smoothing)
+    ex, ey, eth = np.array(prm.disturbance) + np.array([fx, fy, fth])
+    vdot = ((tr + tl) / r - math.cos(th) * (fric[0] + ex) - math.sin(th) * (fric[1] + ey)) / m + av
+    wdot = (half * (tr - tl) / r - (fric[2] + eth)) / inertia + aw
+    return [qd[0], qd[1], w, vdot, wdot]
+
+
+def test_plant_matches_independent_solve_ivp_over_10_s():
+    prm = RobotParameters()
+    plant = plant_model(prm)
+    s, t = ca.SX.sym("s", 5), ca.SX.sym("t")
+    tau = ca.vertcat(0.4 * ca.sin(1.3 * t) + 0.3, 0.25 * ca.cos(0.7 * t) + 0.2 * ca.sin(3.1 * t))
+    w = ca.vertcat(0.5 * ca.sin(0.4 * t), -0.3, 0.2 * ca.cos(t), 0.1 * ca.sin(2 * t), 0.0)
+    ode = plant.f(s, tau, plant.p0, w)
+    grid = list(np.linspace(0.5, 10.0, 20))
+    integ = ca.integrator(
+        "plant_check",
+        "cvodes",
+        {"x": s, "t": t, "ode": ode},
+        0.0,
+        grid,
+        {"reltol": 1e-12, "abstol": 1e-12, "max_num_steps": 10**6},
+    )
+    x0 = [0.1, -0.2, 0.3, 0.05, -0.02]
+    cas = np.asarray(integ(x0=x0)["xf"]).T
+    ref = solve_ivp(
+        _numpy_plant, (0.0, 10.0), x0, method="DOP853", t_eval=grid, rtol=1e-12, atol=1e-12, args=(prm,)
+    ).y.T
+    assert np.ptp(ref[:, 3]) > 0.1 and np.ptp(ref[:, 2]) > 0.1  # non-trivial motion
+    np.testing.assert_allclose(cas, ref, rtol=1e-6, atol=1e-6)

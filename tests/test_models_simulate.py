@@ -241,29 +241,6 @@ def test_parameters_change_without_rebuild():
             simulate(loop, 1.0, dt=1e-3, simulator=sim)
 
 
-def test_demo_track_stage_tracks_the_planned_reference(tmp_path):
-    from dmeda_ctrl.demo import DemoContext
-    from dmeda_ctrl.demo.track import track_stage
-    from dmeda_ctrl.models.reference import circle_reference, save_reference
-
-    save_reference(circle_reference(), tmp_path / "reference.json", times=np.linspace(0.0, 4.0, 41))
-    ctx = DemoContext(
-        out=tmp_path,
-        config=Config(),
-        seed=1,
-        rng=np.random.default_rng(1),
-        quick=True,
-        results={"plan": {"reference": "reference.json"}},
-    )
-    summary = track_stage(ctx)
-    assert summary["files"] == ["tracking.png", "tracking.csv", "tracking.json"]
-    assert all((tmp_path / f).is_file() for f in summary["files"])
-    assert summary["reference"] == "reference" and summary["duration"] == pytest.approx(6.0)
-    assert summary["position_error_max"] < 0.05
-    saved = json.loads((tmp_path / "tracking.json").read_text())
-    assert saved["position_error_max"] == pytest.approx(summary["position_error_max"])
-
-
 # -- From the mutation run of models/simulate.py ---------------------------------------------------
 # Tests written against mutants of ``models/simulate.py`` that survived (docs/testing.rst).
 #
