@@ -635,7 +635,7 @@ def test_crossing_lies_between_the_grid_points_that_bracket_it(rising):
     assert w == pytest.approx(1.25 if rising else 0.8, rel=1e-12)
 
 
-# -- Written against the survivors of the mutation run of analysis/loops_at_20.py ------------------------
+# -- Written against the survivors of the mutation run of analysis/loops.py ------------------------
 
 
 MINUS_3DB = 10.0 ** (-3.0 / 20.0)
@@ -660,11 +660,11 @@ def _level_crossing(g, level: float, lo: float, hi: float) -> float:
 
 
 def test_loop_bandwidth_is_the_minus_3db_point_of_t(loops_at_20):
-    """Kills the −2 dB (or any other level) bandwidth of T in analysis.loops_at_20:
+    """Kills the −2 dB (or any other level) bandwidth of T in analysis.loops:
     |T(j·ω_b)| = 10^(−3/20)·|T(0)| to 1e-9, and ω_b is the first such crossing (bisection on
     |T(jω)| from python-control's frequency response, to 1e-8 relative).
 
-    Written against a mutation-run survivor of analysis/loops_at_20.py.
+    Written against a mutation-run survivor of analysis/loops.py.
     """
     for c in loops_at_20.channels:
         dc = abs(complex(np.squeeze(c.T(0j))))
@@ -679,7 +679,7 @@ def test_sensitivity_bandwidth_is_where_s_first_reaches_1_over_sqrt2(loops_at_20
     1/√2 to 1e-5 (log-log interpolation on the 3000-point grid) and ω_s is the first rising
     crossing found by bisection, to 1e-5 relative.
 
-    Written against a mutation-run survivor of analysis/loops_at_20.py.
+    Written against a mutation-run survivor of analysis/loops.py.
     """
     level = 1.0 / math.sqrt(2.0)
     for c in loops_at_20.channels:
