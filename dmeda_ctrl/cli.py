@@ -70,7 +70,19 @@ __all__ = [
 
 #: Subcommand name -> module implementing it (imported when the parser is built).
 COMMANDS: Registry[ModuleType] = Registry("command", normalise_names=False)
-for _name in ("plan", "optimize", "track", "sweep", "analyse", "report", "fmu", "bench", "demo", "cache"):
+for _name in (
+    "plan",
+    "optimize",
+    "track",
+    "sweep",
+    "analyse",
+    "report",
+    "fmu",
+    "codegen",
+    "bench",
+    "demo",
+    "cache",
+):
     COMMANDS.register(_name, f"dmeda_ctrl.commands.{_name}")
 
 EXIT_OK = 0

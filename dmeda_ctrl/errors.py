@@ -24,6 +24,7 @@ __all__ = [
     "FMUError",
     "FMUInputError",
     "BenchmarkError",
+    "CodegenError",
     "is_input_error",
 ]
 
@@ -111,6 +112,10 @@ class FMUInputError(FMUError, ValueError):
 
 class BenchmarkError(DmedaError, RuntimeError):
     """A benchmark experiment could not be run."""
+
+
+class CodegenError(DmedaError, RuntimeError):
+    """Generated controller code could not be built or does not match the design."""
 
 
 def is_input_error(exc: BaseException) -> bool:

@@ -34,20 +34,23 @@ per instruction, every intermediate a ``const`` local (single assignment).  Henc
 from __future__ import annotations
 
 import keyword
+import os
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.errors import ModelError
+from dmeda_ctrl.io import output_directory
 from dmeda_ctrl.options import require_choice
 
 from .discrete_control import DiscreteController
 
-__all__ = ["CCode", "generate_c", "function_body", "emulate", "PRECISIONS", "C_FLAGS"]
+__all__ = ["CCode", "generate_c", "write_c", "function_body", "emulate", "PRECISIONS", "C_FLAGS"]
 
 #: Numeric types of the generated code.
 PRECISIONS = ("double", "float")
@@ -269,6 +272,40 @@ class CCode:
             "README.md": self.readme,
             "Makefile": self.makefile,
         }
+
+
+def write_c(
+    code: CCode,
+    out: str | os.PathLike[str],
+    force: bool = False,
+    meta: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write the files of *code* into the folder *out* as a whole (or not at all).
+
+    The folder must be new or empty, or hold earlier dmeda output and *force* be set
+    (:func:`dmeda_ctrl.io.output_directory`): files the toolbox did not write are never
+    replaced.
+
+    Parameters
+    ----------
+    code : CCode
+        From :func:`generate_c`.
+    out : path-like
+        Output folder.
+    force : bool
+        Replace earlier dmeda output.
+    meta : mapping, optional
+        More fields for the folder's marker file (the design settings).
+
+    Returns
+    -------
+    Path
+        The folder.
+    """
+    with output_directory(out, "dmeda codegen", force=force, meta=dict(meta or {})) as tmp:
+        for name, text in code.files().items():
+            (tmp / name).write_text(text, encoding="utf-8")
+    return Path(out)
 
 
 def _check_prefix(prefix: str) -> str:

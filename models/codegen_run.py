@@ -23,12 +23,21 @@ from typing import Any
 
 import numpy as np
 
-from dmeda_ctrl.errors import ModelError
+from dmeda_ctrl.errors import CodegenError, ModelError
 
-from .codegen_c import C_FLAGS, CCode
+from .codegen_c import C_FLAGS, CCode, emulate
 from .compiled import compile_source
+from .discrete_control import DiscreteController
 
-__all__ = ["CompiledController", "load_c"]
+__all__ = [
+    "CompiledController",
+    "load_c",
+    "Verification",
+    "verify_c",
+    "ulp_distance",
+    "excitation",
+    "FLOAT_BOUND",
+]
 
 _DRIVER = """
 typedef void (*{pfx}_step_fn)(void *, const {t} *, const {t} *, {t} *);
@@ -87,7 +96,7 @@ class CompiledController:
         size = int(getattr(self.library, f"{self.code.prefix}_state_size")())
         state = np.zeros(self.code.n_state, dtype=self.dtype)
         if size != state.nbytes:
-            raise ModelError(f"{self.code.prefix}_state_size() = {size}, expected {state.nbytes} bytes")
+            raise CodegenError(f"{self.code.prefix}_state_size() = {size}, expected {state.nbytes} bytes")
         getattr(self.library, f"{self.code.prefix}_init")(state.ctypes.data)
         return state
 
@@ -141,7 +150,7 @@ class CompiledController:
             acc = timed(st.ctypes.data, ctypes.c_long(int(calls)), y.ctypes.data, r.ctypes.data)
             best = min(best, time.perf_counter() - t0)
             if not np.isfinite(acc):
-                raise ModelError("the timed controller loop produced a non-finite command")
+                raise CodegenError("the timed controller loop produced a non-finite command")
         return best / int(calls) * 1e9
 
 
@@ -161,7 +170,7 @@ def load_c(code: CCode, directory: str | os.PathLike[str]) -> CompiledController
 
     Raises
     ------
-    ModelError
+    CodegenError
         No C compiler, or the code does not compile warning-free (the compiler's first line).
     """
     ctype = code.precision
@@ -170,7 +179,7 @@ def load_c(code: CCode, directory: str | os.PathLike[str]) -> CompiledController
     digest = hashlib.sha256(source.encode()).hexdigest()
     built = compile_source(f"{code.prefix}_{ctype}", digest, lambda: source, C_FLAGS, directory)
     if isinstance(built, str):
-        raise ModelError(f"generated C for {code.prefix!r} does not build: {built}")
+        raise CodegenError(f"generated C for {code.prefix!r} does not build: {built}")
     path = built[0]
     lib = ctypes.CDLL(str(path))
     ptr, pfx = ctypes.c_void_p, code.prefix
@@ -183,3 +192,154 @@ def load_c(code: CCode, directory: str | os.PathLike[str]) -> CompiledController
     getattr(lib, f"{pfx}_timed").argtypes = [ptr, ctypes.c_long, ptr, ptr]
     getattr(lib, f"{pfx}_timed").restype = ctypes.c_double
     return CompiledController(code, lib, str(path))
+
+
+#: Documented bound of the float code against the double design over the verification run:
+#: ``max |u_float − u_double| ≤ FLOAT_BOUND · max |u_double|`` (measured ≤ 1e-5 on the
+#: examples at ω_o·T ≥ 0.02; single precision loses accuracy as ω_o·T shrinks).
+FLOAT_BOUND = 1e-4
+
+
+@dataclass(frozen=True)
+class Verification:
+    """The generated code against the toolbox's own step (:func:`verify_c`).
+
+    Attributes
+    ----------
+    steps : int
+        Samples compared.
+    precision : str
+        ``"double"`` or ``"float"``.
+    bitwise : bool
+        The C equals its reference bit for bit: the CasADi step (double) or the float32
+        emulation of the same instructions (float).
+    max_ulp : float
+        Largest distance to that reference in units in the last place.
+    max_abs_error : float
+        Largest ``|u_C − u_design|`` against the double design.
+    relative_error : float
+        ``max_abs_error / max |u_design|``.
+    bound : float or None
+        The bound *relative_error* must meet (float: :data:`FLOAT_BOUND`; double: 0 ulp).
+    """
+
+    steps: int
+    precision: str
+    bitwise: bool
+    max_ulp: float
+    max_abs_error: float
+    relative_error: float
+    bound: float | None
+
+    @property
+    def passed(self) -> bool:
+        """Double: bitwise; float: bitwise to the emulation and within :attr:`bound`."""
+        if self.precision == "double":
+            return self.bitwise
+        return self.bitwise and self.relative_error <= float(self.bound or 0.0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form.
+
+        Returns
+        -------
+        dict
+        """
+        return {
+            "steps": self.steps,
+            "precision": self.precision,
+            "bitwise": self.bitwise,
+            "max_ulp": self.max_ulp,
+            "max_abs_error": self.max_abs_error,
+            "relative_error": self.relative_error,
+            "bound": self.bound,
+            "passed": self.passed,
+        }
+
+
+def _ordered(x: np.ndarray) -> np.ndarray:
+    bits = x.view(np.int64 if x.dtype == np.float64 else np.int32).astype(np.int64)
+    low = np.int64(-(2**63)) if x.dtype == np.float64 else np.int64(-(2**31))
+    return np.where(bits < 0, low - bits, bits)
+
+
+def ulp_distance(a: Any, b: Any) -> np.ndarray:
+    """Distance of two float arrays of one precision in units in the last place.
+
+    Parameters
+    ----------
+    a, b : ndarray
+        float64 or float32 arrays of one shape and type.
+
+    Returns
+    -------
+    ndarray of float
+    """
+    x, y = np.asarray(a), np.asarray(b)
+    return np.abs(_ordered(x).astype(float) - _ordered(y).astype(float))
+
+
+def excitation(steps: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The verification signals: a random-walk measurement and a square-wave set-point.
+
+    Parameters
+    ----------
+    steps : int
+        Samples.
+    seed : int
+        Seed of the random walk.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        y and r (steps,).
+    """
+    rng = np.random.default_rng(seed)
+    k = np.arange(int(steps))
+    y = np.cumsum(rng.normal(0.0, 0.01, k.size))
+    r = np.where(k % 3000 < 1500, 1.0, -0.5)
+    return y, r
+
+
+def verify_c(
+    controller: DiscreteController, compiled: CompiledController, steps: int = 10_000, seed: int = 0
+) -> Verification:
+    """Run the compiled code and the toolbox's step on the same signals and compare.
+
+    Parameters
+    ----------
+    controller : DiscreteController
+        The design the code was generated from.
+    compiled : CompiledController
+        From :func:`load_c`.
+    steps : int
+        Samples (the measurement is a random walk, the set-point a square wave).
+    seed : int
+        Seed of the measurement.
+
+    Returns
+    -------
+    Verification
+    """
+    y, r = excitation(steps, seed)
+    u_design, _ = controller.run(y, r)
+    u_c, _ = compiled.run(y, r)
+    if compiled.code.precision == "float":
+        reference = emulate(controller.ctrl_step, [controller.initial_state, y, r], np.float32, steps)[
+            0
+        ].ravel()
+        bound: float | None = FLOAT_BOUND
+    else:
+        reference, bound = u_design, 0.0
+    ulps = ulp_distance(u_c, reference.astype(u_c.dtype))
+    err = np.abs(u_c.astype(float) - u_design)
+    scale = float(np.max(np.abs(u_design))) or 1.0
+    return Verification(
+        steps=int(steps),
+        precision=compiled.code.precision,
+        bitwise=bool(np.array_equal(u_c, reference.astype(u_c.dtype))),
+        max_ulp=float(np.max(ulps)),
+        max_abs_error=float(np.max(err)),
+        relative_error=float(np.max(err)) / scale,
+        bound=bound,
+    )

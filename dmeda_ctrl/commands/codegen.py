@@ -1,0 +1,201 @@
+"""``dmeda codegen``: a designed ADRC loop as a verified discrete controller in C99.
+
+::
+
+    dmeda codegen --model FILE.py:FUNC --period T [--method zoh|tustin|euler]
+                  [--form predictive|current] [--precision double|float] [--prefix ctrl]
+                  [--u-min A] [--u-max B] [--rate-limit R] [--delay-samples N]
+                  [--no-anti-windup] [--verify] --out DIR [--force] [--json]
+
+FUNC (called without arguments) returns an :class:`~dmeda_ctrl.models.adrc.ADRCLoop`.
+DIR receives ``<prefix>.c``, ``<prefix>.h``, ``README.md`` and ``Makefile``, written as a
+whole (a new or empty folder, or earlier dmeda output with ``--force``).  ``--verify``
+compiles the code first (``-std=c99 -Wall -Wextra -Werror``) and compares 10⁴ steps with
+the toolbox's own discrete step (double: bit for bit; float: the documented bound); a
+mismatch fails the run (exit 1) and nothing is written.  An unstable discrete observer is
+refused (exit 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import runpy
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from ..cli import add_output_folder, emit, finite_float, nonnegative_int, positive_float
+from ..errors import CodegenError, ModelError
+from ..io import check_output_directory
+
+HELP = "generate C99 code of a discrete ADRC controller (--model FILE.py:FUNC --period T --out DIR)"
+
+__all__ = ["HELP", "add_arguments", "run", "load_loop"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``dmeda codegen``.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
+    parser.add_argument(
+        "--model", required=True, metavar="FILE.py:FUNC", help="a function returning an ADRCLoop"
+    )
+    parser.add_argument("--period", required=True, type=positive_float, metavar="T", help="sample period [s]")
+    parser.add_argument("--method", choices=("zoh", "tustin", "euler"), default="zoh", help="default zoh")
+    parser.add_argument(
+        "--form", choices=("predictive", "current"), default="predictive", help="default predictive"
+    )
+    parser.add_argument("--precision", choices=("double", "float"), default="double", help="default double")
+    parser.add_argument(
+        "--prefix", default="ctrl", help="name prefix of files, functions, macros (default ctrl)"
+    )
+    parser.add_argument("--u-min", type=finite_float, default=None, metavar="A", help="lower command limit")
+    parser.add_argument("--u-max", type=finite_float, default=None, metavar="B", help="upper command limit")
+    parser.add_argument(
+        "--rate-limit", type=positive_float, default=None, metavar="R", help="largest |du/dt| [1/s]"
+    )
+    parser.add_argument(
+        "--delay-samples", type=nonnegative_int, default=0, metavar="N", help="computation delay [samples]"
+    )
+    parser.add_argument(
+        "--no-anti-windup",
+        action="store_true",
+        help="feed the observer the raw command instead of the applied (limited, delayed) one",
+    )
+    parser.add_argument(
+        "--verify", action="store_true", help="compile and compare 10^4 steps with the toolbox's step first"
+    )
+    add_output_folder(parser, "output folder: new or empty (or earlier dmeda output with --force)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def load_loop(reference: str) -> Any:
+    """Run ``FILE.py:FUNC`` and return its ADRCLoop (the command's own small loader).
+
+    Parameters
+    ----------
+    reference : str
+        ``path/to/file.py:function``.
+
+    Returns
+    -------
+    ADRCLoop
+
+    Raises
+    ------
+    ModelError
+        Malformed reference, missing file or function, the function failed or returned
+        something else.
+    """
+    from ..models.adrc import ADRCLoop  # deferred: the parser is built without the models
+
+    path_text, sep, func = str(reference).rpartition(":")
+    if not sep or not path_text or not func.isidentifier():
+        raise ModelError(f"--model must be FILE.py:FUNC, got {reference!r}")
+    path = Path(path_text)
+    if path.suffix != ".py" or not path.is_file():
+        raise ModelError(f"--model file {path_text!r} is not an existing .py file")
+    try:
+        namespace = runpy.run_path(str(path), run_name="dmeda_user_model")
+    except Exception as exc:
+        raise ModelError(f"--model {path.name} failed: {type(exc).__name__}: {exc}") from exc
+    fn = namespace.get(func)
+    if not callable(fn):
+        raise ModelError(f"--model {path.name}: no function {func!r}")
+    try:
+        loop = fn()
+    except Exception as exc:
+        raise ModelError(f"--model {path.name}:{func}() failed: {type(exc).__name__}: {exc}") from exc
+    if not isinstance(loop, ADRCLoop):
+        raise ModelError(f"--model {path.name}:{func}() must return an ADRCLoop, got {type(loop).__name__}")
+    return loop
+
+
+def _text(payload: dict[str, Any]) -> str:
+    lines = [
+        f"dmeda codegen: {', '.join(payload['files'])} -> {payload['out']}",
+        f"  period {payload['period']:g} s, {payload['method']} {payload['form']} observer, "
+        f"{payload['precision']}, {payload['n_state']} state entries",
+        f"  observer poles placed at {payload['observer_poles'][0][0]:.9g} "
+        f"(characteristic polynomial error {payload['observer_polynomial_error']:.2g})",
+    ]
+    ver = payload.get("verification")
+    if ver:
+        lines.append(
+            f"  verified over {ver['steps']} steps: bitwise {ver['bitwise']}, max {ver['max_ulp']:g} ulp, "
+            f"relative error {ver['relative_error']:.3g}"
+        )
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Load the loop, discretise it, generate (and optionally verify) the C, write DIR.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments.
+
+    Returns
+    -------
+    int
+        0.
+    """
+    import numpy as np
+
+    from ..models.codegen_c import generate_c, write_c
+    from ..models.codegen_run import load_c, verify_c
+    from ..models.discrete_control import discretise
+
+    check_output_directory(args.out, args.force)
+    loop = load_loop(args.model)
+    ctrl = discretise(
+        loop,
+        args.period,
+        args.method,
+        args.form,
+        u_min=args.u_min,
+        u_max=args.u_max,
+        rate_limit=args.rate_limit,
+        anti_windup=not args.no_anti_windup,
+        delay_samples=args.delay_samples,
+    )
+    obs = ctrl.observer
+    if not obs.is_stable:
+        raise ModelError(
+            f"the {obs.method} observer is unstable at --period {args.period:g} (pole modulus "
+            f"{obs.spectral_radius:.3g}); use --method zoh or a shorter period"
+        )
+    code = generate_c(ctrl, args.precision, args.prefix)
+    payload: dict[str, Any] = {
+        "period": obs.period,
+        "method": obs.method,
+        "form": obs.form,
+        "precision": code.precision,
+        "prefix": code.prefix,
+        "n_state": code.n_state,
+        "libm": code.libm,
+        "observer_poles": [[float(p.real), float(p.imag)] for p in obs.target_poles],
+        "observer_polynomial_error": float(
+            np.max(np.abs(obs.characteristic_polynomial() - obs.target_polynomial()))
+        ),
+        "observer_spectral_radius": obs.spectral_radius,
+    }
+    if args.verify:
+        with tempfile.TemporaryDirectory(prefix="dmeda_codegen_") as tmp:
+            ver = verify_c(ctrl, load_c(code, tmp))
+        if not ver.passed:
+            raise CodegenError(
+                f"generated C differs from the design: {ver.max_ulp:g} ulp, relative error {ver.relative_error:.3g}"
+            )
+        payload["verification"] = ver.to_dict()
+    out = write_c(
+        code, args.out, args.force, meta={k: payload[k] for k in ("period", "method", "form", "precision")}
+    )
+    payload = {"out": str(out), "files": sorted(code.files()), **payload}
+    emit(args, payload, lambda: _text(payload))
+    return 0
