@@ -276,7 +276,8 @@ def ulp_distance(a: Any, b: Any) -> np.ndarray:
     ndarray of float
     """
     x, y = np.asarray(a), np.asarray(b)
-    return np.abs(_ordered(x).astype(float) - _ordered(y).astype(float))
+    gap = _ordered(x).astype(object) - _ordered(y).astype(object)  # exact integers, no overflow
+    return np.abs(gap).astype(float)
 
 
 def excitation(steps: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
