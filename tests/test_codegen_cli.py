@@ -1,0 +1,75 @@
+"""``dmeda codegen``: writes and verifies the C of a --model loop; folder rules; bad input exits 2
+with one line and writes nothing; an unstable observer is refused."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from dmeda_ctrl.cli import main
+
+MODEL = Path(__file__).resolve().parent / "fixtures" / "codegen" / "msd_model.py"
+
+
+def test_writes_verified_code_and_json(cli, tmp_path):
+    out = tmp_path / "gen"
+    proc = cli(
+        "codegen", "--model", f"{MODEL}:msd_loop", "--period", "1e-3", "--form", "current",
+        "--u-min", "-5", "--u-max", "5", "--delay-samples", "1", "--verify", "--out", str(out), "--json",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    info = json.loads(proc.stdout)
+    assert info["files"] == ["Makefile", "README.md", "ctrl.c", "ctrl.h"] and info["n_state"] == 4
+    assert info["verification"]["bitwise"] is True and info["verification"]["steps"] == 10_000
+    assert info["observer_polynomial_error"] <= 1e-12 and info["form"] == "current"
+    assert sorted(p.name for p in out.iterdir()) == [".dmeda-output.json", *info["files"]]
+    marker = json.loads((out / ".dmeda-output.json").read_text())
+    assert marker["command"] == "dmeda codegen" and marker["period"] == 1e-3
+    subprocess.run(["make", "-s"], cwd=out, check=True)  # the written folder builds as shipped
+
+
+def test_float_prefix_and_force(cli, tmp_path):
+    out = tmp_path / "gen"
+    args = ("codegen", "--model", f"{MODEL}:msd_loop", "--period", "2e-3", "--precision", "float",
+            "--prefix", "motor", "--out", str(out))  # fmt: skip
+    assert cli(*args).returncode == 0
+    assert "void motor_step(void *state, const float *y" in (out / "motor.h").read_text()
+    again = cli(*args)
+    assert again.returncode == 2 and "pass --force" in again.stderr and len(again.stderr.splitlines()) == 1
+    assert cli(*args, "--force").returncode == 0
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--model", "nowhere.py:msd_loop"], "is not an existing .py file"),
+        (["--model", f"{MODEL}"], "--model must be FILE.py:FUNC"),
+        (["--model", f"{MODEL}:missing"], "no function 'missing'"),
+        (["--model", f"{MODEL}:not_a_loop"], "must return an ADRCLoop, got int"),
+        (["--model", f"{MODEL}:msd_loop", "--u-min", "3", "--u-max", "1"], "must be below u_max"),
+        (["--model", f"{MODEL}:msd_loop", "--prefix", "9x"], "prefix must be a C identifier"),
+        (["--model", f"{MODEL}:msd_loop", "--method", "euler", "--period", "0.12"], "observer is unstable"),
+    ],
+)
+def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, extra, message):
+    out = tmp_path / "gen"
+    argv = ["codegen", "--period", "1e-3", "--out", str(out), *extra]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_refuses_a_folder_of_other_files(tmp_path, capsys):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "keep.c").write_text("int x;\n")
+    assert (
+        main(["codegen", "--model", f"{MODEL}:msd_loop", "--period", "1e-3", "--out", str(out), "--force"])
+        == 2
+    )
+    assert [p.name for p in out.iterdir()] == ["keep.c"]
+    assert "codegen" in capsys.readouterr().err
