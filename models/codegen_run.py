@@ -82,7 +82,7 @@ class CompiledController:
     path: str
 
     @property
-    def dtype(self) -> type:
+    def dtype(self) -> Any:
         """NumPy type of the interface (float64 or float32)."""
         return np.float32 if self.code.precision == "float" else np.float64
 

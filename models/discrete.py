@@ -203,10 +203,11 @@ def _rational_polynomial(matrix: np.ndarray) -> list[Fraction]:
     M = [[Fraction(0)] * n for _ in range(n)]
     for k in range(1, n + 1):
         # M_k = A M_(k-1) + c_(k-1) I ; c_k = -tr(A M_k) / k
-        AM = [[sum(A[i][m] * M[m][j] for m in range(n)) for j in range(n)] for i in range(n)]
-        M = [[AM[i][j] + (coeffs[-1] if i == j else 0) for j in range(n)] for i in range(n)]
-        trace = sum(sum(A[i][m] * M[m][i] for m in range(n)) for i in range(n))
-        coeffs.append(-trace / k)
+        zero = Fraction(0)
+        AM = [[sum((A[i][m] * M[m][j] for m in range(n)), zero) for j in range(n)] for i in range(n)]
+        M = [[AM[i][j] + (coeffs[-1] if i == j else zero) for j in range(n)] for i in range(n)]
+        trace = sum((sum((A[i][m] * M[m][i] for m in range(n)), zero) for i in range(n)), zero)
+        coeffs.append(-trace / Fraction(k))
     return coeffs
 
 
