@@ -149,6 +149,38 @@ class DiscreteController:
             raise ModelError(f"observer state needs {self.observer.order} entries, got {zv.size}")
         return np.concatenate([zv, np.zeros(self.n_state - zv.size)])
 
+    def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The controller as a discrete linear system (for sampled-data analysis).
+
+        ``s[k+1] = A s[k] + B [y[k]; r[k]]``, ``u[k] = C s[k] + D [y[k]; r[k]]``: the
+        Jacobians of :attr:`ctrl_step` (CasADi AD), exact for a controller without limits
+        (the delay is linear).
+
+        Returns
+        -------
+        (ndarray, ndarray, ndarray, ndarray)
+            A (n×n), B (n×2), C (1×n), D (1×2).
+
+        Raises
+        ------
+        ModelError
+            The controller has a saturation or a rate limit (piecewise linear).
+        """
+        o = self.options
+        if o.u_min is not None or o.u_max is not None or o.rate_limit is not None:
+            raise ModelError("state_space needs a controller without saturation or rate limit")
+        s, y, r = ca.SX.sym("s", self.n_state), ca.SX.sym("y"), ca.SX.sym("r")
+        u, nxt = self.ctrl_step(s, y, r)
+        w = ca.vertcat(y, r)
+        jac = ca.Function(
+            "ctrl_jac",
+            [s, y, r],
+            [ca.jacobian(nxt, s), ca.jacobian(nxt, w), ca.jacobian(u, s), ca.jacobian(u, w)],
+        )
+        zero = np.zeros(self.n_state)
+        A, B, C, D = (np.asarray(m, dtype=float) for m in jac(zero, 0.0, 0.0))
+        return A, B, C, D
+
     def run(self, y: Any, r: Any, state: Any = None) -> tuple[np.ndarray, np.ndarray]:
         """Step the controller over given measurement and set-point sequences.
 

@@ -92,6 +92,23 @@ def test_anti_windup_keeps_the_estimate_sane_under_saturation():
     assert np.max(np.abs(f_est[-1000:] - f_true[-1000:])) < 0.05
 
 
+@pytest.mark.parametrize("kw", [{}, {"form": "current", "delay_samples": 2}])
+def test_state_space_reproduces_the_step(kw):
+    """(A, B, C, D) by AD: the linear recursion equals ctrl_step's run to 1e-11."""
+    c = discretise(_loop(), 2e-3, **kw)
+    A, B, C, D = c.state_space()
+    y, r = _signals(300, 3)
+    u_ref, states = c.run(y, r)
+    s = c.initial_state.copy()
+    for k in range(300):
+        w = np.array([y[k], r[k]])
+        assert (C @ s + D @ w).item() == pytest.approx(u_ref[k], rel=1e-11, abs=1e-11)
+        s = A @ s + B @ w
+        np.testing.assert_allclose(s, states[k + 1], rtol=1e-11, atol=1e-11)
+    with pytest.raises(ModelError, match="without saturation or rate limit"):
+        discretise(_loop(), 2e-3, u_max=1.0).state_space()
+
+
 def test_initial_state_and_observer_state():
     c = discretise(_loop(), 1e-3, rate_limit=10.0, initial_state=[0.1, 0.0, 0.0, 0.5])
     np.testing.assert_array_equal(c.initial_state, [0.1, 0.0, 0.0, 0.5])
