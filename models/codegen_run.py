@@ -27,7 +27,7 @@ from dmeda_ctrl.errors import CodegenError, ModelError
 
 from .codegen_c import C_FLAGS, CCode, emulate
 from .compiled import compile_source
-from .discrete_control import DiscreteController
+from .discrete_control import run_step
 
 __all__ = [
     "CompiledController",
@@ -45,18 +45,18 @@ typedef void (*{pfx}_step_fn)(void *, const {t} *, const {t} *, {t} *);
 void {pfx}_drive(void *state, long n, const {t} *y, const {t} *r, {t} *u) {{
     long k;
     for (k = 0; k < n; ++k) {{
-        {pfx}_step(state, y + k, r + k, u + k);
+        {pfx}_step(state, y + k * {up}_NY, r + k * {up}_NR, u + k * {up}_NU);
     }}
 }}
 
 double {pfx}_timed(void *state, long n, const {t} *y, const {t} *r) {{
     {pfx}_step_fn volatile step = {pfx}_step;
     double acc = 0.0;
-    {t} u = 0;
+    {t} u[{up}_NU] = {{0}};
     long k;
     for (k = 0; k < n; ++k) {{
-        step(state, y + (k & 1023), r + (k & 1023), &u);
-        acc += (double)u;
+        step(state, y + (k & 1023) * {up}_NY, r + (k & 1023) * {up}_NR, u);
+        acc += (double)u[0];
     }}
     return acc;
 }}
@@ -105,25 +105,26 @@ class CompiledController:
 
         Parameters
         ----------
-        y, r : array_like (K,)
-            Measurements and set-points.
+        y, r : array_like (K,) or (K, n)
+            Measurements and set-points, one row per sample.
         state : array_like, optional
             Initial state (default :meth:`init`).
 
         Returns
         -------
         (ndarray, ndarray)
-            Commands (K,) and the final state.
+            Commands (K,) for one command, else (K, n_u), and the final state.
         """
-        yv = np.ascontiguousarray(np.asarray(y, dtype=float).ravel(), dtype=self.dtype)
-        rv = np.ascontiguousarray(np.asarray(r, dtype=float).ravel(), dtype=self.dtype)
-        if yv.size != rv.size:
-            raise ModelError(f"y and r need the same length, got {yv.size} and {rv.size}")
+        c = self.code
+        yv = np.ascontiguousarray(np.asarray(y, dtype=float).reshape(-1, c.ny), dtype=self.dtype)
+        rv = np.ascontiguousarray(np.asarray(r, dtype=float).reshape(-1, c.nr), dtype=self.dtype)
+        if yv.shape[0] != rv.shape[0]:
+            raise ModelError(f"y and r need the same number of samples, got {yv.shape[0]} and {rv.shape[0]}")
         st = self.init() if state is None else np.array(state, dtype=self.dtype).ravel()
-        u = np.zeros(yv.size, dtype=self.dtype)
-        drive = getattr(self.library, f"{self.code.prefix}_drive")
-        drive(st.ctypes.data, ctypes.c_long(yv.size), yv.ctypes.data, rv.ctypes.data, u.ctypes.data)
-        return u, st
+        u = np.zeros((yv.shape[0], c.nu), dtype=self.dtype)
+        drive = getattr(self.library, f"{c.prefix}_drive")
+        drive(st.ctypes.data, ctypes.c_long(yv.shape[0]), yv.ctypes.data, rv.ctypes.data, u.ctypes.data)
+        return (u.ravel() if c.nu == 1 else u), st
 
     def ns_per_call(self, calls: int, repeats: int = 3) -> float:
         """Nanoseconds per ``<prefix>_step`` call: the minimum over *repeats* timed C loops.
@@ -139,9 +140,9 @@ class CompiledController:
         -------
         float
         """
-        rng = np.random.default_rng(0)
-        y = np.ascontiguousarray(rng.normal(0.0, 0.01, 1024), dtype=self.dtype)
-        r = np.ones(1024, dtype=self.dtype)
+        y_, r_ = excitation(1024, self.code.ny, self.code.nr)
+        y = np.ascontiguousarray(y_, dtype=self.dtype)
+        r = np.ascontiguousarray(r_, dtype=self.dtype)
         timed = getattr(self.library, f"{self.code.prefix}_timed")
         best = float("inf")
         for _ in range(max(1, int(repeats))):
@@ -175,7 +176,7 @@ def load_c(code: CCode, directory: str | os.PathLike[str]) -> CompiledController
     """
     ctype = code.precision
     source = code.source.replace(f'#include "{code.prefix}.h"', code.header, 1)
-    source += _DRIVER.format(pfx=code.prefix, t=ctype)
+    source += _DRIVER.format(pfx=code.prefix, up=code.prefix.upper(), t=ctype)
     digest = hashlib.sha256(source.encode()).hexdigest()
     built = compile_source(f"{code.prefix}_{ctype}", digest, lambda: source, C_FLAGS, directory)
     if isinstance(built, str):
@@ -280,41 +281,44 @@ def ulp_distance(a: Any, b: Any) -> np.ndarray:
     return np.abs(gap).astype(float)
 
 
-def excitation(steps: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """The verification signals: a random-walk measurement and a square-wave set-point.
+def excitation(steps: int, ny: int = 1, nr: int = 1, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The verification signals: random-walk measurements and square-wave set-points.
 
     Parameters
     ----------
     steps : int
         Samples.
+    ny, nr : int
+        Widths of y and r (one column per entry; r's columns are square waves of
+        different periods and levels).
     seed : int
         Seed of the random walk.
 
     Returns
     -------
     (ndarray, ndarray)
-        y and r (steps,).
+        y and r: (steps,) for width 1, else (steps, width).
     """
     rng = np.random.default_rng(seed)
     k = np.arange(int(steps))
-    y = np.cumsum(rng.normal(0.0, 0.01, k.size))
-    r = np.where(k % 3000 < 1500, 1.0, -0.5)
-    return y, r
+    y = np.cumsum(rng.normal(0.0, 0.01, (k.size, ny)), axis=0)
+    r = np.column_stack([np.where(k % (3000 + 500 * j) < 1500, 1.0 + 0.1 * j, -0.5) for j in range(nr)])
+    return (y[:, 0] if ny == 1 else y), (r[:, 0] if nr == 1 else r)
 
 
 def verify_c(
-    controller: DiscreteController, compiled: CompiledController, steps: int = 10_000, seed: int = 0
+    controller: Any, compiled: CompiledController, steps: int = 10_000, seed: int = 0
 ) -> Verification:
     """Run the compiled code and the toolbox's step on the same signals and compare.
 
     Parameters
     ----------
-    controller : DiscreteController
-        The design the code was generated from.
+    controller : DiscreteController or DiscreteDmeDa
+        The design the code was generated from (its ``ctrl_step`` and ``initial_state``).
     compiled : CompiledController
         From :func:`load_c`.
     steps : int
-        Samples (the measurement is a random walk, the set-point a square wave).
+        Samples (:func:`excitation`).
     seed : int
         Seed of the measurement.
 
@@ -322,23 +326,25 @@ def verify_c(
     -------
     Verification
     """
-    y, r = excitation(steps, seed)
-    u_design, _ = controller.run(y, r)
+    c = compiled.code
+    y, r = excitation(steps, c.ny, c.nr, seed)
+    u_design, _ = run_step(controller.ctrl_step, controller.initial_state, y, r)
     u_c, _ = compiled.run(y, r)
-    if compiled.code.precision == "float":
-        reference = emulate(controller.ctrl_step, [controller.initial_state, y, r], np.float32, steps)[
-            0
-        ].ravel()
+    u_c = u_c.reshape(u_design.shape)
+    if c.precision == "float":
+        ys, rs = np.reshape(y, (steps, -1)), np.reshape(r, (steps, -1))
+        reference = emulate(controller.ctrl_step, [controller.initial_state, ys, rs], np.float32, steps)[0]
         bound: float | None = FLOAT_BOUND
     else:
         reference, bound = u_design, 0.0
-    ulps = ulp_distance(u_c, reference.astype(u_c.dtype))
+    ref = reference.astype(u_c.dtype).reshape(u_c.shape)
+    ulps = ulp_distance(u_c, ref)
     err = np.abs(u_c.astype(float) - u_design)
     scale = float(np.max(np.abs(u_design))) or 1.0
     return Verification(
         steps=int(steps),
-        precision=compiled.code.precision,
-        bitwise=bool(np.array_equal(u_c, reference.astype(u_c.dtype))),
+        precision=c.precision,
+        bitwise=bool(np.array_equal(u_c, ref)),
         max_ulp=float(np.max(ulps)),
         max_abs_error=float(np.max(err)),
         relative_error=float(np.max(err)) / scale,

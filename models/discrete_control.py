@@ -36,7 +36,7 @@ from dmeda_ctrl.options import require_bool, require_finite, require_int, requir
 from .adrc import ADRCLoop
 from .discrete import DiscreteESO, discretise_eso, observer_advance, observer_estimate
 
-__all__ = ["DiscreteController", "ControllerOptions", "discretise", "MAX_DELAY_SAMPLES"]
+__all__ = ["DiscreteController", "ControllerOptions", "discretise", "run_step", "MAX_DELAY_SAMPLES"]
 
 #: Largest computation delay :func:`discretise` accepts (samples).
 MAX_DELAY_SAMPLES = 64
@@ -181,6 +181,27 @@ class DiscreteController:
         A, B, C, D = (np.asarray(m, dtype=float) for m in jac(zero, 0.0, 0.0))
         return A, B, C, D
 
+    def describe(self) -> list[str]:
+        """Lines describing the design (the generated header's comment).
+
+        Returns
+        -------
+        list of str
+        """
+        obs, o = self.observer, self.options
+        limits = ", ".join(
+            f"{k} = {v:g}"
+            for k, v in (("u_min", o.u_min), ("u_max", o.u_max), ("rate_limit", o.rate_limit))
+            if v is not None
+        )
+        return [
+            f"ADRC, ESO order {obs.order}, {obs.method} discretisation, {obs.form} form, period {obs.period!r} s;",
+            f"control gains {', '.join(f'{g:.6g}' for g in self.gains)}, b0 = {self.b0:g};",
+            f"limits: {limits or 'none'}; anti-windup: {'on' if o.anti_windup else 'off'}; "
+            f"delay: {o.delay_samples} samples.",
+            f"y = {self.output}, r = {self.reference}, u = {self.control_input}.",
+        ]
+
     def run(self, y: Any, r: Any, state: Any = None) -> tuple[np.ndarray, np.ndarray]:
         """Step the controller over given measurement and set-point sequences.
 
@@ -196,14 +217,43 @@ class DiscreteController:
         (ndarray, ndarray)
             Commands u (K,) and the states (K + 1, n_state), the first being the initial one.
         """
-        yv, rv = np.asarray(y, dtype=float).ravel(), np.asarray(r, dtype=float).ravel()
-        if yv.size != rv.size or yv.size == 0:
-            raise ModelError(f"y and r need the same nonzero length, got {yv.size} and {rv.size}")
-        s0 = self.initial_state if state is None else np.asarray(state, dtype=float).ravel()
-        run = self.ctrl_step.mapaccum("ctrl_run", yv.size, [0], [1])
-        u, states = run(s0, yv[None, :], rv[None, :])
-        states = np.asarray(states, dtype=float).T
-        return np.asarray(u, dtype=float).ravel(), np.vstack([s0, states])
+        u, states = run_step(self.ctrl_step, self.initial_state if state is None else state, y, r)
+        return u.ravel(), states
+
+
+def run_step(step: ca.Function, state: Any, y: Any, r: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Iterate a ``ctrl_step(state, y, r) -> (u, state_next)`` Function over sequences.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        The step.
+    state : array_like
+        Initial state.
+    y, r : array_like (K,) or (K, n)
+        Measurements and set-points, one row per sample.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        Commands (K, n_u) and the states (K + 1, n_state).
+
+    Raises
+    ------
+    ModelError
+        Sequences of different or zero length, or of the wrong width.
+    """
+    ny, nr = step.numel_in(1), step.numel_in(2)
+    yv = np.asarray(y, dtype=float).reshape(-1, ny) if np.size(y) % ny == 0 else None
+    rv = np.asarray(r, dtype=float).reshape(-1, nr) if np.size(r) % nr == 0 else None
+    if yv is None or rv is None or yv.shape[0] != rv.shape[0] or yv.shape[0] == 0:
+        raise ModelError(
+            f"y and r need the same nonzero length (rows of {ny} and {nr}), got {np.shape(y)} and {np.shape(r)}"
+        )
+    s0 = np.asarray(state, dtype=float).ravel()
+    run = step.mapaccum("ctrl_run", yv.shape[0], [0], [1])
+    u, states = run(s0, yv.T, rv.T)
+    return np.asarray(u, dtype=float).T, np.vstack([s0, np.asarray(states, dtype=float).T])
 
 
 def _limited(u_c: Any, prev: Any, opts: ControllerOptions, period: float) -> Any:

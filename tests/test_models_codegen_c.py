@@ -134,5 +134,5 @@ def test_bad_input():
     for bad in ("1ctrl", "my-ctrl", "", "int", "x" * 40):
         with pytest.raises(ModelError, match="prefix"):
             generate_c(c, prefix=bad)
-    with pytest.raises(ModelError, match="needs a DiscreteController"):
+    with pytest.raises(ModelError, match="needs a discrete controller .* got DiscreteESO"):
         generate_c(c.observer)
