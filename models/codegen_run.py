@@ -211,10 +211,11 @@ class Verification:
         Samples compared.
     precision : str
         ``"double"`` or ``"float"``.
-    bitwise : bool
+    bitwise : bool or None
         The C equals its reference bit for bit: the CasADi step (double) or the float32
-        emulation of the same instructions (float).
-    max_ulp : float
+        emulation of the same instructions (float; None when the code calls libm, whose
+        float functions have no exact reference here: the bound alone applies).
+    max_ulp : float or None
         Largest distance to that reference in units in the last place.
     max_abs_error : float
         Largest ``|u_C − u_design|`` against the double design.
@@ -226,18 +227,18 @@ class Verification:
 
     steps: int
     precision: str
-    bitwise: bool
-    max_ulp: float
+    bitwise: bool | None
+    max_ulp: float | None
     max_abs_error: float
     relative_error: float
     bound: float | None
 
     @property
     def passed(self) -> bool:
-        """Double: bitwise; float: bitwise to the emulation and within :attr:`bound`."""
+        """Double: bitwise; float: bitwise to the emulation (if any) and within :attr:`bound`."""
         if self.precision == "double":
-            return self.bitwise
-        return self.bitwise and self.relative_error <= float(self.bound or 0.0)
+            return bool(self.bitwise)
+        return self.bitwise is not False and self.relative_error <= float(self.bound or 0.0)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form.
@@ -331,21 +332,26 @@ def verify_c(
     u_design, _ = run_step(controller.ctrl_step, controller.initial_state, y, r)
     u_c, _ = compiled.run(y, r)
     u_c = u_c.reshape(u_design.shape)
-    if c.precision == "float":
-        ys, rs = np.reshape(y, (steps, -1)), np.reshape(r, (steps, -1))
-        reference = emulate(controller.ctrl_step, [controller.initial_state, ys, rs], np.float32, steps)[0]
-        bound: float | None = FLOAT_BOUND
-    else:
-        reference, bound = u_design, 0.0
-    ref = reference.astype(u_c.dtype).reshape(u_c.shape)
-    ulps = ulp_distance(u_c, ref)
+    exact: bool | None = None
+    max_ulp: float | None = None
+    bound: float | None = FLOAT_BOUND if c.precision == "float" else 0.0
+    if c.precision == "double" or not c.libm:
+        if c.precision == "float":
+            ys, rs = np.reshape(y, (steps, -1)), np.reshape(r, (steps, -1))
+            reference = emulate(controller.ctrl_step, [controller.initial_state, ys, rs], np.float32, steps)[
+                0
+            ]
+        else:
+            reference = u_design
+        ref = reference.astype(u_c.dtype).reshape(u_c.shape)
+        exact, max_ulp = bool(np.array_equal(u_c, ref)), float(np.max(ulp_distance(u_c, ref)))
     err = np.abs(u_c.astype(float) - u_design)
     scale = float(np.max(np.abs(u_design))) or 1.0
     return Verification(
         steps=int(steps),
         precision=c.precision,
-        bitwise=bool(np.array_equal(u_c, ref)),
-        max_ulp=float(np.max(ulps)),
+        bitwise=exact,
+        max_ulp=max_ulp,
         max_abs_error=float(np.max(err)),
         relative_error=float(np.max(err)) / scale,
         bound=bound,

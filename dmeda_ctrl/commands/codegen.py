@@ -126,7 +126,7 @@ def _text(payload: dict[str, Any]) -> str:
     ver = payload.get("verification")
     if ver:
         lines.append(
-            f"  verified over {ver['steps']} steps: bitwise {ver['bitwise']}, max {ver['max_ulp']:g} ulp, "
+            f"  verified over {ver['steps']} steps: bitwise {ver['bitwise']}, max {ver['max_ulp']} ulp, "
             f"relative error {ver['relative_error']:.3g}"
         )
     return "\n".join(lines)
@@ -190,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
             ver = verify_c(ctrl, load_c(code, tmp))
         if not ver.passed:
             raise CodegenError(
-                f"generated C differs from the design: {ver.max_ulp:g} ulp, relative error {ver.relative_error:.3g}"
+                f"generated C differs from the design: bitwise {ver.bitwise}, relative error {ver.relative_error:.3g}"
             )
         payload["verification"] = ver.to_dict()
     out = write_c(

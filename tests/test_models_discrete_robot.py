@@ -1,0 +1,78 @@
+"""The sampled DME-DA controller: its torque is the continuous closed loop's at the same state
+(the loop's own wiring), the ESO update is the discrete recursion on the control acceleration,
+the generated C (libm: sin, cos) equals it bit for bit in double, bad input."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from dmeda_ctrl.config import Config, ESOGains
+from dmeda_ctrl.errors import ModelError
+from dmeda_ctrl.models.closed_loop import closed_loop
+from dmeda_ctrl.models.codegen_c import generate_c
+from dmeda_ctrl.models.codegen_run import FLOAT_BOUND, load_c, verify_c
+from dmeda_ctrl.models.discrete_robot import discretise_dme_da
+
+
+def _acceleration(tau, robot):
+    """M̄⁻¹ B̄ τ for d = 0 in NumPy: ((τr + τl)/(r m), R (τr − τl)/(r I))."""
+    m, inertia, r, b = robot.mass, robot.inertia, robot.wheel_radius, robot.track_width
+    return np.array([(tau[0] + tau[1]) / (r * m), 0.5 * b * (tau[0] - tau[1]) / (r * inertia)])
+
+
+def test_torque_is_the_continuous_loops_and_the_eso_is_the_discrete_recursion():
+    cfg = Config(eso=ESOGains.from_bandwidth(30.0))
+    loop = closed_loop(cfg, reference="circle")
+    c = discretise_dme_da(2e-3, config=cfg)
+    obs = c.observers[0]
+    rng = np.random.default_rng(6)
+    for t in (0.5, 3.0, 7.5):
+        x = loop.x0() + np.concatenate([rng.normal(0, 0.05, 5), rng.normal(0, 0.5, 4)])
+        out = dict(zip(loop.outputs.name_out(), loop.outputs(x, t, loop.p0, np.zeros(2))))
+        ref, tau = np.asarray(out["ref"]).ravel(), np.asarray(out["tau"]).ravel()
+        z, y = x[5:], x[:5]
+        u, z_next = (np.asarray(v).ravel() for v in c.ctrl_step(z, y, ref))
+        np.testing.assert_allclose(u, tau, rtol=1e-12, atol=1e-12)
+        acc = _acceleration(u, cfg.robot)
+        for ch in (0, 1):
+            zc = z[[ch, ch + 2]]
+            expect = obs.Phi @ zc + obs.Gamma * acc[ch] + obs.L * (y[3 + ch] - zc[0])
+            np.testing.assert_allclose(z_next[[ch, ch + 2]], expect, rtol=1e-12, atol=1e-12)
+
+
+def test_limit_delay_and_layout():
+    c = discretise_dme_da(1e-3, torque_limit=2.0, delay_samples=2)
+    assert c.states.names[4:] == ("tau_r_hist0", "tau_l_hist0", "tau_r_hist1", "tau_l_hist1")
+    rng = np.random.default_rng(7)
+    y = rng.normal(0, 0.5, (50, 5))
+    r = np.tile([1.0, 1.0, 0.3, 0.5, 0.1, 0.0, 0.0], (50, 1))
+    u, states = c.run(y, r)
+    assert u.shape == (50, 2) and np.all(np.abs(u) <= 2.0) and np.max(np.abs(u)) == 2.0
+    np.testing.assert_array_equal(u[:2], 0.0)  # the first N outputs of a delay of N samples
+    np.testing.assert_array_equal(u[2:], states[1:-2, 6:8])  # the command computed two samples earlier
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="needs a C compiler")
+def test_generated_c_equals_the_step(tmp_path):
+    c = discretise_dme_da(1e-3, "zoh", "current", torque_limit=5.0, delay_samples=1)
+    code = generate_c(c, "double", "robot")
+    assert code.libm and (code.ny, code.nr, code.nu) == (5, 7, 2)
+    assert "#define ROBOT_NY 5" in code.header and "sin(" in code.source and "cos(" in code.source
+    v = verify_c(c, load_c(code, tmp_path))
+    assert v.bitwise and v.max_ulp == 0.0 and v.passed
+    vf = verify_c(c, load_c(generate_c(c, "float", "robot"), tmp_path))
+    assert vf.bitwise is None and 0.0 < vf.relative_error <= FLOAT_BOUND and vf.passed
+
+
+def test_bad_input():
+    with pytest.raises(ModelError, match="needs the linear ESO"):
+        discretise_dme_da(1e-3, config=Config(eso=ESOGains(alpha=0.5)))
+    with pytest.raises(ModelError, match="torque_limit"):
+        discretise_dme_da(1e-3, torque_limit=-1.0)
+    with pytest.raises(ModelError, match="delay_samples"):
+        discretise_dme_da(1e-3, delay_samples=-1)
+    with pytest.raises(ModelError, match="period"):
+        discretise_dme_da(0.0)
