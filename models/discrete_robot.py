@@ -77,6 +77,11 @@ class DiscreteDmeDa:
         return self.observers[0].period
 
     @property
+    def observer(self) -> DiscreteESO:
+        """The discrete ESO of one channel (both channels share the design)."""
+        return self.observers[0]
+
+    @property
     def n_state(self) -> int:
         """Length of the state vector."""
         return self.states.size

@@ -42,6 +42,18 @@ def test_float_prefix_and_force(cli, tmp_path):
     assert cli(*args, "--force").returncode == 0
 
 
+def test_the_robot_by_default(tmp_path, capsys):
+    """No --model: the robot's DME-DA controller (5 measurements, 7 reference entries, 2 torques)."""
+    out = tmp_path / "robot"
+    argv = ["codegen", "--period", "1e-3", "--torque-limit", "5", "--verify", "--out", str(out), "--json"]
+    assert main(argv) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert (info["ny"], info["nr"], info["nu"], info["n_state"]) == (5, 7, 2, 4) and info["libm"]
+    assert info["verification"]["bitwise"] is True
+    assert "#define CTRL_NR 7" in (out / "ctrl.h").read_text()
+    assert "LDLIBS = -lm" in (out / "Makefile").read_text()
+
+
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
@@ -52,6 +64,8 @@ def test_float_prefix_and_force(cli, tmp_path):
         (["--model", f"{MODEL}:msd_loop", "--u-min", "3", "--u-max", "1"], "must be below u_max"),
         (["--model", f"{MODEL}:msd_loop", "--prefix", "9x"], "prefix must be a C identifier"),
         (["--model", f"{MODEL}:msd_loop", "--method", "euler", "--period", "0.12"], "observer is unstable"),
+        (["--model", f"{MODEL}:msd_loop", "--torque-limit", "3"], "--torque-limit is for the robot"),
+        (["--u-max", "3"], "--u-max needs --model"),
     ],
 )
 def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, extra, message):

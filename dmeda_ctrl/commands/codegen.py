@@ -1,13 +1,16 @@
-"""``dmeda codegen``: a designed ADRC loop as a verified discrete controller in C99.
+"""``dmeda codegen``: a designed controller as a verified discrete controller in C99.
 
 ::
 
-    dmeda codegen --model FILE.py:FUNC --period T [--method zoh|tustin|euler]
+    dmeda codegen [--model FILE.py:FUNC] --period T [--method zoh|tustin|euler]
                   [--form predictive|current] [--precision double|float] [--prefix ctrl]
-                  [--u-min A] [--u-max B] [--rate-limit R] [--delay-samples N]
-                  [--no-anti-windup] [--verify] --out DIR [--force] [--json]
+                  [--u-min A] [--u-max B] [--rate-limit R] [--no-anti-windup]
+                  [--torque-limit NM] [--delay-samples N] [--verify] --out DIR [--force] [--json]
 
-FUNC (called without arguments) returns an :class:`~dmeda_ctrl.models.adrc.ADRCLoop`.
+FUNC (called without arguments) returns an :class:`~dmeda_ctrl.models.adrc.ADRCLoop`
+(limits: ``--u-min``, ``--u-max``, ``--rate-limit``, ``--no-anti-windup``).  Without
+``--model`` the robot's DME-DA controller of the configuration (``--config``) is generated
+(:func:`~dmeda_ctrl.models.discrete_robot.discretise_dme_da`; limit: ``--torque-limit``).
 DIR receives ``<prefix>.c``, ``<prefix>.h``, ``README.md`` and ``Makefile``, written as a
 whole (a new or empty folder, or earlier dmeda output with ``--force``).  ``--verify``
 compiles the code first (``-std=c99 -Wall -Wextra -Werror``) and compares 10⁴ steps with
@@ -25,10 +28,10 @@ from pathlib import Path
 from typing import Any
 
 from ..cli import add_output_folder, emit, finite_float, nonnegative_int, positive_float
-from ..errors import CodegenError, ModelError
+from ..errors import CodegenError, ConfigError, ModelError
 from ..io import check_output_directory
 
-HELP = "generate C99 code of a discrete ADRC controller (--model FILE.py:FUNC --period T --out DIR)"
+HELP = "generate verified C99 code of a discrete controller (the robot's DME-DA, or --model FILE.py:FUNC)"
 
 __all__ = ["HELP", "add_arguments", "run", "load_loop"]
 
@@ -42,7 +45,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         The subcommand's parser.
     """
     parser.add_argument(
-        "--model", required=True, metavar="FILE.py:FUNC", help="a function returning an ADRCLoop"
+        "--model",
+        default=None,
+        metavar="FILE.py:FUNC",
+        help="a function returning an ADRCLoop (default: the robot's DME-DA controller)",
     )
     parser.add_argument("--period", required=True, type=positive_float, metavar="T", help="sample period [s]")
     parser.add_argument("--method", choices=("zoh", "tustin", "euler"), default="zoh", help="default zoh")
@@ -57,6 +63,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--u-max", type=finite_float, default=None, metavar="B", help="upper command limit")
     parser.add_argument(
         "--rate-limit", type=positive_float, default=None, metavar="R", help="largest |du/dt| [1/s]"
+    )
+    parser.add_argument(
+        "--torque-limit",
+        type=positive_float,
+        default=None,
+        metavar="NM",
+        help="robot (no --model): clip the wheel torques to +-NM",
     )
     parser.add_argument(
         "--delay-samples", type=nonnegative_int, default=0, metavar="N", help="computation delay [samples]"
@@ -132,8 +145,47 @@ def _text(payload: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _controller(args: argparse.Namespace) -> Any:
+    """The discrete controller the arguments describe (a --model loop, else the robot's)."""
+    from ..models.discrete_control import discretise
+    from ..models.discrete_robot import discretise_dme_da
+    from . import config_from_args
+
+    if args.model is None:
+        given = [
+            f
+            for f, v in (("--u-min", args.u_min), ("--u-max", args.u_max), ("--rate-limit", args.rate_limit))
+            if v is not None
+        ]
+        if given or args.no_anti_windup:
+            raise ConfigError(
+                f"{', '.join(given) or '--no-anti-windup'} needs --model (the robot takes --torque-limit)"
+            )
+        return discretise_dme_da(
+            args.period,
+            args.method,
+            args.form,
+            config=config_from_args(args),
+            torque_limit=args.torque_limit,
+            delay_samples=args.delay_samples,
+        )
+    if args.torque_limit is not None:
+        raise ConfigError("--torque-limit is for the robot (no --model); use --u-min/--u-max with --model")
+    return discretise(
+        load_loop(args.model),
+        args.period,
+        args.method,
+        args.form,
+        u_min=args.u_min,
+        u_max=args.u_max,
+        rate_limit=args.rate_limit,
+        anti_windup=not args.no_anti_windup,
+        delay_samples=args.delay_samples,
+    )
+
+
 def run(args: argparse.Namespace) -> int:
-    """Load the loop, discretise it, generate (and optionally verify) the C, write DIR.
+    """Discretise the controller, generate (and optionally verify) the C, write DIR.
 
     Parameters
     ----------
@@ -149,21 +201,9 @@ def run(args: argparse.Namespace) -> int:
 
     from ..models.codegen_c import generate_c, write_c
     from ..models.codegen_run import load_c, verify_c
-    from ..models.discrete_control import discretise
 
     check_output_directory(args.out, args.force)
-    loop = load_loop(args.model)
-    ctrl = discretise(
-        loop,
-        args.period,
-        args.method,
-        args.form,
-        u_min=args.u_min,
-        u_max=args.u_max,
-        rate_limit=args.rate_limit,
-        anti_windup=not args.no_anti_windup,
-        delay_samples=args.delay_samples,
-    )
+    ctrl = _controller(args)
     obs = ctrl.observer
     if not obs.is_stable:
         raise ModelError(
@@ -178,6 +218,9 @@ def run(args: argparse.Namespace) -> int:
         "precision": code.precision,
         "prefix": code.prefix,
         "n_state": code.n_state,
+        "ny": code.ny,
+        "nr": code.nr,
+        "nu": code.nu,
         "libm": code.libm,
         "observer_poles": [[float(p.real), float(p.imag)] for p in obs.target_poles],
         "observer_polynomial_error": float(
