@@ -315,13 +315,32 @@ def discretise(
         raise ModelError(f"discretise needs an ADRCLoop, got {type(loop).__name__}")
     opts = ControllerOptions(u_min, u_max, rate_limit, anti_windup, delay_samples)
     obs = discretise_eso(loop.eso, period, method, form)
-    n, rho, H = obs.order, loop.relative_degree, opts.history
+    n, H = obs.order, opts.history
     names = [(f"eso_z{i + 1}", "", f"discrete ESO state {i + 1} of {n}") for i in range(n)]
     obs_layout = layout("observer", names)
     parts = {"observer": obs_layout}
     if H:
         parts["history"] = layout("history", [(f"u_hist{i}", "", "past limited command") for i in range(H)])
     states = Layout.concat("state", **parts).titled("controller state")
+    step = _step_function(loop, obs, opts, states)
+    init = np.zeros(states.size) if initial_state is None else states.vector(base=initial_state)
+    return DiscreteController(
+        ctrl_step=step,
+        observer=obs,
+        gains=tuple(loop.gains),
+        b0=loop.b0,
+        options=opts,
+        states=states,
+        initial_state=np.asarray(init, dtype=float),
+        output=loop.output,
+        control_input=loop.control_input,
+        reference=loop.inputs.names[0],
+    )
+
+
+def _step_function(loop: ADRCLoop, obs: DiscreteESO, opts: ControllerOptions, states: Layout) -> ca.Function:
+    """``ctrl_step(state, y, r) -> (u, state_next)`` of :func:`discretise` (steps 1–5 of the module text)."""
+    n, rho, H = obs.order, loop.relative_degree, opts.history
     s, y, r = ca.SX.sym("state", states.size), ca.SX.sym("y"), ca.SX.sym("r")
     z = [s[i] for i in range(n)]
     hist = [s[n + i] for i in range(H)]
@@ -338,17 +357,4 @@ def discretise(
         z, zhat, e, u_out if opts.anti_windup else u_c, obs.Phi, obs.Gamma, obs.L, obs.form
     )
     s_next = ca.vertcat(*z_next, *seq[len(seq) - H :]) if H else ca.vertcat(*z_next)
-    step = ca.Function("ctrl_step", [s, y, r], [u_out, s_next], ["state", "y", "r"], ["u", "state_next"])
-    init = np.zeros(states.size) if initial_state is None else states.vector(base=initial_state)
-    return DiscreteController(
-        ctrl_step=step,
-        observer=obs,
-        gains=tuple(k),
-        b0=loop.b0,
-        options=opts,
-        states=states,
-        initial_state=np.asarray(init, dtype=float),
-        output=loop.output,
-        control_input=loop.control_input,
-        reference=loop.inputs.names[0],
-    )
+    return ca.Function("ctrl_step", [s, y, r], [u_out, s_next], ["state", "y", "r"], ["u", "state_next"])
