@@ -7,6 +7,8 @@
   error matrix against ``(z − e^(−ω_o T))^n`` (target ≤ 1e-9);
 * **speed** — nanoseconds per ``ctrl_step`` call of an order-3 ADRC (a mass-spring-damper,
   relative degree 2, at T = 1 ms), double and float, timed in a C loop (target ≤ 100 ns);
+  beside it, for scale, the robot's DME-DA controller (kinematic law with sin/cos, two ESO
+  channels) in double;
 * **equality** — the compiled double step against the toolbox's over 10⁴ steps (ulp) and
   the float step's relative error.
 """
@@ -24,6 +26,7 @@ from .codegen_c import generate_c
 from .codegen_run import load_c, verify_c
 from .discrete import discretise_eso
 from .discrete_control import discretise
+from .discrete_robot import discretise_dme_da
 from .eso import design_eso
 
 __all__ = ["codegen_benchmark", "benchmark_loop", "POLE_TARGET", "NS_TARGET"]
@@ -97,6 +100,10 @@ def codegen_benchmark(quick: bool = False) -> dict[str, Any]:
             compiled = load_c(generate_c(ctrl, precision), tmp)
             verification[precision] = verify_c(ctrl, compiled).to_dict()
             timing[precision] = {"ns_per_call": compiled.ns_per_call(calls, repeats), "calls": calls}
+        robot = discretise_dme_da(1e-3)
+        compiled = load_c(generate_c(robot, "double"), tmp)
+        verification["dme-da double"] = verify_c(robot, compiled).to_dict()
+        timing["dme-da double"] = {"ns_per_call": compiled.ns_per_call(calls, repeats), "calls": calls}
     worst = max(r["error"] for r in rows)
     return {
         "poles": rows,

@@ -24,8 +24,13 @@ def test_bench_codegen_quick(cli, tmp_path):
     assert [r["eso_order"] for r in poles] == ["2", "3", "4"]
     assert all(float(r["max_coefficient_error"]) <= 1e-9 for r in poles)
     with open(out / "tables" / "codegen_timing.csv", newline="") as fh:
-        timing = {r["precision"]: r for r in csv.DictReader(fh)}
-    assert set(timing) == {"double", "float"} and float(timing["double"]["max_ulp_vs_toolbox"]) == 0.0
+        timing = {r["case"]: r for r in csv.DictReader(fh)}
+    assert set(timing) == {"double", "float", "dme-da double"}
+    assert (
+        float(timing["double"]["max_ulp_vs_toolbox"])
+        == 0.0
+        == float(timing["dme-da double"]["max_ulp_vs_toolbox"])
+    )
     notes = payload["experiments"]["codegen"]["notes"]
     assert notes[0].startswith("Pole placement: worst coefficient error") and "met" in notes[0]
     assert "ns per call (target 100 ns)" in notes[1]

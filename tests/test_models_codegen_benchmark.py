@@ -23,7 +23,7 @@ def test_quick_benchmark():
         assert r["pole"] == math.exp(-r["bandwidth"] * r["period"])
         assert 0.0 <= r["error"] <= POLE_TARGET
     assert data["poles_pass"] and data["pole_error_max"] == max(r["error"] for r in data["poles"])
-    for precision in ("double", "float"):
+    for precision in ("double", "float", "dme-da double"):
         assert 0.0 < data["timing"][precision]["ns_per_call"] < 1e5
         assert data["verification"][precision]["passed"]
     assert data["verification"]["double"]["max_ulp"] == 0.0

@@ -58,7 +58,7 @@ def codegen(ctx: BenchContext) -> ExperimentResult:
         return res
     timing = [
         {
-            "precision": p,
+            "case": p,
             "ns_per_call": t["ns_per_call"],
             "calls": t["calls"],
             "target_ns": data["ns_target"],
