@@ -61,7 +61,7 @@ def codegen(ctx: BenchContext) -> ExperimentResult:
             "case": p,
             "ns_per_call": t["ns_per_call"],
             "calls": t["calls"],
-            "target_ns": data["ns_target"],
+            "target_ns": data["ns_target"] if p in ("double", "float") else None,  # the order-3 ADRC's target
             "max_ulp_vs_toolbox": data["verification"][p]["max_ulp"],
             "relative_error_vs_double": data["verification"][p]["relative_error"],
         }
