@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from examples import cartpole, fmu_cosim, observer_study, plan_and_track, two_link_arm
+from examples import cartpole, discrete_drive, fmu_cosim, observer_study, plan_and_track, two_link_arm
 
 
 def test_plan_and_track(tmp_path):
@@ -58,3 +58,15 @@ def test_cartpole(tmp_path):
     assert 1.8 < cosim["ratio_h2_h1"] < 2.2
     for name in ("cartpole.json", "cartpole_poles.png", "cartpole_bode.png", "cartpole.fmu"):
         assert (tmp_path / name).is_file()
+
+
+def test_discrete_drive(tmp_path):
+    out = discrete_drive.main(tmp_path)
+    # forward-Euler ESO at omega_o*T = 2.5: poles at -1.5; zoh at the same T: e^-2.5
+    assert not out["observer_25ms"]["euler"]["stable"] and out["observer_25ms"]["zoh"]["stable"]
+    assert abs(out["observer_25ms"]["zoh"]["spectral_radius"] - 0.0821) < 1e-3
+    # sampled vs continuous loop: 1.8 mrad at 1 ms on a 1 rad step, first order in T
+    assert out["angle_difference_1ms_rad"] < 3e-3 and 1.8 < out["ratio_1ms_0_5ms"] < 2.2
+    assert out["verification"]["bitwise"] and out["verification"]["steps"] == 10_000
+    assert abs(out["final_angle_rad"] - 1.0) < 1e-4 and out["max_current_a"] == 2.0
+    assert (tmp_path / "drive-c" / "drive.c").is_file() and (tmp_path / "drive.json").is_file()
