@@ -46,9 +46,9 @@ class SampledSimulation:
         Plant state at the samples.
     controller_states : ndarray (K + 1, n_state)
         Controller state at the samples.
-    u : ndarray (K,)
+    u : ndarray (K,) or (K, n_u)
         Command held over ``[kT, (k+1)T)``.
-    y : ndarray (K,)
+    y : ndarray (K,) or (K, n_y)
         Measurement at the samples.
     """
 

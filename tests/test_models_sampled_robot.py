@@ -1,0 +1,47 @@
+"""Sampled robot loop: the discrete DME-DA on the continuous plant converges to the continuous
+closed loop (first order in T), an unstable Euler ESO diverges, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dmeda_ctrl.config import Config, ESOGains
+from dmeda_ctrl.errors import DivergenceError, ModelError
+from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
+from dmeda_ctrl.models.discrete_robot import discretise_dme_da
+from dmeda_ctrl.models.sampled_robot import simulate_sampled_robot
+from dmeda_ctrl.models.simulate import simulate
+
+
+def _difference(loop, T):
+    s = simulate_sampled_robot(loop, discretise_dme_da(T, config=loop.config), 5.0, substeps=1)
+    c = np.asarray(simulate(loop, duration=5.0, dt=T).states)
+    assert s.u.shape == (2500 if T == 2e-3 else 5000, 2) and s.y.shape == s.u.shape[:1] + (5,)
+    return np.max(np.abs(s.plant_states[:, :2] - c[:, :2]))
+
+
+def test_converges_to_the_continuous_closed_loop():
+    """Circle, constant paper disturbance: positions ≤ 1e-5 m from the continuous loop (same RK4
+    step) at T = 1 ms, halving with T (ratio 2 ± 0.2)."""
+    loop = closed_loop(reference="circle")
+    e2, e1 = _difference(loop, 2e-3), _difference(loop, 1e-3)
+    assert e1 <= 1e-5 and 1.8 <= e2 / e1 <= 2.2
+
+
+def test_unstable_euler_observer_diverges():
+    cfg = Config(eso=ESOGains.from_bandwidth(40.0))
+    loop = closed_loop(cfg, reference="line")
+    c = discretise_dme_da(0.06, "euler", config=cfg)  # ω_o T = 2.4 > 2
+    assert not c.observer.is_stable
+    with pytest.raises(DivergenceError, match="sampled robot loop diverged at t = "):
+        simulate_sampled_robot(loop, c, 60.0)
+    assert discretise_dme_da(0.06, "zoh", config=cfg).observer.is_stable
+
+
+def test_bad_input():
+    c = discretise_dme_da(1e-3)
+    with pytest.raises(ModelError, match="no delay states"):
+        simulate_sampled_robot(closed_loop(options=ClosedLoopOptions(delay=0.05)), c, 1.0)
+    with pytest.raises(ModelError, match="shorter than one sample"):
+        simulate_sampled_robot(closed_loop(), c, 1e-4)
