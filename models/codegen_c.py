@@ -26,7 +26,7 @@ per instruction, every intermediate a ``const`` local (single assignment).  Henc
 * **float**: the same statements with the constants rounded to float; :func:`emulate`
   evaluates the instruction list in NumPy ``float32`` and matches the C bit for bit; the
   difference to the double design is bounded in the tests and the deployment docs.
-* Limits use ``fmin``/``fmax`` written as inline functions (NaN-aware like C99's), so a
+* Limits use ``fmin``/``fmax`` written as small static functions (NaN rule of C99's), so a
   linear controller needs no ``<math.h>``; only operations the model itself uses
   (``sin``, ``sqrt`` …) include it and need ``-lm``.
 """
