@@ -74,3 +74,12 @@ def test_timed_loop_reports_a_positive_duration(loop, tmp_path):
     compiled = load_c(generate_c(discretise(loop, 1e-3), "double"), tmp_path)
     ns = compiled.ns_per_call(20_000, repeats=1)
     assert 0.0 < ns < 1e6
+
+
+def test_init_writes_the_initial_state_and_state_size_is_in_bytes(loop, tmp_path):
+    c = discretise(loop, 1e-3, rate_limit=20.0, initial_state=[0.25, -1.5, 3.0e-7, 0.125])
+    for precision, width in (("double", 8), ("float", 4)):
+        compiled = load_c(generate_c(c, precision), tmp_path)
+        state = compiled.init()  # checks ctrl_state_size() == width * CTRL_NSTATE
+        assert state.nbytes == width * 4
+        np.testing.assert_array_equal(state, c.initial_state.astype(state.dtype))
