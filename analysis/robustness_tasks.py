@@ -13,32 +13,50 @@ from __future__ import annotations
 import difflib
 import os
 from concurrent.futures import ThreadPoolExecutor
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from dmeda_ctrl.errors import AnalysisError, ConfigError
 from dmeda_ctrl.models.batch import BatchResult, simulate_batch
+from dmeda_ctrl.models.closed_loop import ClosedLoop
 from dmeda_ctrl.options import require_int
 from dmeda_ctrl.workers import process_pool
 
-if TYPE_CHECKING:  # the spec's module imports this one
-    from .robustness import LoopSpec
+__all__ = [
+    "EXECUTORS",
+    "LoopRecipe",
+    "batch_task",
+    "map_tasks",
+    "merge_batches",
+    "evaluate_study",
+    "check_executor",
+]
 
-__all__ = ["EXECUTORS", "batch_task", "map_tasks", "merge_batches", "evaluate_study", "check_executor"]
+
+class LoopRecipe(Protocol):
+    """What a task needs of its closed loop: a picklable recipe that builds it.
+
+    :class:`~dmeda_ctrl.analysis.robustness.LoopSpec` is the study's recipe.
+    """
+
+    def build(self) -> ClosedLoop:
+        """The closed loop (built once per process and recipe)."""
+        ...
+
 
 #: Where the tasks of a study run.
 EXECUTORS = ("serial", "thread", "process", "dask")
 
 
 def batch_task(
-    spec: LoopSpec, params: np.ndarray, seeds: list[int | None], settings: dict[str, Any]
+    spec: LoopRecipe, params: np.ndarray, seeds: list[int | None], settings: dict[str, Any]
 ) -> BatchResult:
     """One task of a study (module level: it runs in worker processes and on dask workers).
 
     Parameters
     ----------
-    spec : LoopSpec
+    spec : LoopRecipe
         The closed loop to (re)build.
     params : ndarray (k, n_p)
         The task's parameter sets.
@@ -148,13 +166,17 @@ def merge_batches(parts: list[BatchResult]) -> BatchResult:
 
 
 def evaluate_study(
-    spec: LoopSpec, params: np.ndarray, seeds: list[int | None], settings: dict[str, Any], run: dict[str, Any]
+    spec: LoopRecipe,
+    params: np.ndarray,
+    seeds: list[int | None],
+    settings: dict[str, Any],
+    run: dict[str, Any],
 ) -> BatchResult:
     """All parameter sets, in tasks of ``run["task_runs"]`` runs, through the executor.
 
     Parameters
     ----------
-    spec : LoopSpec
+    spec : LoopRecipe
         The closed loop.
     params : ndarray (N, n_p)
         Parameter sets.

@@ -47,3 +47,17 @@ def test_lazy_exports_unknown_names_and_caching():
     assert getattr_("JSONDecoder") is json.decoder.JSONDecoder
     with pytest.raises(AttributeError, match="module 'json' has no attribute 'nope'"):
         getattr_("nope")
+
+
+def test_moved_names_warn_and_resolve_to_the_new_module():
+    from dmeda_ctrl._lazy import moved_names
+
+    getattr_ = moved_names("old.place", {"JSONDecoder": "json.decoder"})
+    import json.decoder
+
+    with pytest.warns(
+        DeprecationWarning, match=r"old\.place\.JSONDecoder moved to json\.decoder\.JSONDecoder"
+    ):
+        assert getattr_("JSONDecoder") is json.decoder.JSONDecoder
+    with pytest.raises(AttributeError, match="module 'old.place' has no attribute 'JSONEncoder'"):
+        getattr_("JSONEncoder")

@@ -12,7 +12,8 @@ import pytest
 
 from dmeda_ctrl.errors import DivergenceError, FMUInputError
 from dmeda_ctrl.fmu.blocks import FMUBlock
-from dmeda_ctrl.fmu.native import NativeBlock, SignalBlock, controller_block
+from dmeda_ctrl.fmu.master import controller_block
+from dmeda_ctrl.fmu.native import NativeBlock, SignalBlock
 from dmeda_ctrl.fmu.system import System, SystemOptions
 
 _MEAS = ("x", "y", "theta", "v", "omega")
@@ -240,6 +241,28 @@ def test_controller_block_declares_its_feedthrough():
     ctrl = controller_block(cache.closed_loop("line"), "ctrl")
     assert ctrl.depends("tau_r") >= {"x", "y", "theta"} and ctrl.feedthrough
     assert ctrl.inputs == list(_MEAS) and ctrl.outputs == ["tau_r", "tau_l"]
+
+
+@pytest.mark.parametrize(
+    ("old", "name", "new"),
+    [
+        ("native", "controller_block", "master"),
+        ("system", "check_finite", "results"),
+        ("system", "wall_check", "results"),
+        ("system", "load_path", "systemfile"),
+        ("runner", "feedthrough_order", "plan"),
+    ],
+)
+def test_moved_names_keep_their_old_import_path_for_a_release(old, name, new):
+    import importlib
+
+    old_module = importlib.import_module(f"dmeda_ctrl.fmu.{old}")
+    new_module = importlib.import_module(f"dmeda_ctrl.fmu.{new}")
+    with pytest.warns(
+        DeprecationWarning, match=rf"fmu\.{old}\.{name} moved to dmeda_ctrl\.fmu\.{new}\.{name}"
+    ):
+        assert getattr(old_module, name) is getattr(new_module, name)
+    assert name not in old_module.__all__ and name in new_module.__all__
 
 
 def _system_file(tmp_path: Path, plant: Path, extra: str = "") -> Path:

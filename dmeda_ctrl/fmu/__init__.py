@@ -8,9 +8,21 @@ Public API (imported lazily, so ``import dmeda_ctrl.fmu`` stays cheap):
 - :func:`simulate_with_fmpy`, :func:`input_table` (:mod:`.simulate`)
 - :class:`System`, :class:`SystemOptions` (:mod:`.system`): FMUs and native blocks
   co-simulated; :class:`FMUBlock` (:mod:`.blocks`), :class:`NativeBlock`,
-  :class:`SignalBlock`, :func:`controller_block` (:mod:`.native`); :func:`load_system`
-  (:mod:`.systemfile`: TOML system files, SSP ``.ssd``/``.ssp`` via :mod:`.ssp`)
-- :func:`cosimulate` (:mod:`.master`), :func:`cosim_benchmark` (:mod:`.benchmark`)
+  :class:`SignalBlock` (:mod:`.native`); :func:`load_system` (:mod:`.systemfile`: TOML
+  system files, SSP ``.ssd``/``.ssp`` via :mod:`.ssp`)
+- the robot's co-simulation: :func:`cosimulate` and :func:`controller_block` (:mod:`.master`),
+  :func:`cosim_benchmark` (:mod:`.benchmark`)
+
+Layers of the co-simulation side, bottom to top (each module imports only lower ones; the
+import-linter contract in ``pyproject.toml`` keeps it so): FMI values and binding
+(:mod:`.values`, :mod:`.ffi`), archive reading (:mod:`.reader`), adapters (:mod:`.adapter_me`,
+:mod:`.adapter`), the ME integrator (:mod:`.events`), blocks (:mod:`.blocks`, :mod:`.native`),
+the prepared run (:mod:`.plan`, :mod:`.results`), the couplings and the run loop
+(:mod:`.stage`, :mod:`.runner`), the system (:mod:`.system`), the robot's master
+(:mod:`.master`), system files (:mod:`.systemspec`, :mod:`.ssp`, :mod:`.systemfile`) and the
+benchmark.  The export side: units and the model spec (:mod:`.units`, :mod:`.spec`), the
+specs of any ODE and of the robot (:mod:`.ode`, :mod:`.robot`), the model description and
+the build (:mod:`.description`, :mod:`.build`), and :mod:`.export`.
 """
 
 from __future__ import annotations
@@ -32,7 +44,7 @@ _WHERE = {
     "FMUBlock": "blocks",
     "NativeBlock": "native",
     "SignalBlock": "native",
-    "controller_block": "native",
+    "controller_block": "master",
     "load_system": "systemfile",
     "cosim_benchmark": "benchmark",
 }

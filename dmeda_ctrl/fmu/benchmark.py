@@ -41,8 +41,8 @@ from dmeda_ctrl.options import require_positive
 
 from .blocks import FMUBlock
 from .export import build_closed_loop, export_plant_fmu
-from .master import controller_function, cosimulate
-from .native import _as_block_function, _fused_step
+from .master import _as_block_function, controller_function, cosimulate
+from .native import _fused_step
 from .reader import open_fmu
 from .system import System
 

@@ -1,9 +1,10 @@
 """Co-simulation of the DME-DA controller with a plant FMU (a two-block :class:`~.system.System`).
 
-The controller side is the closed loop's own CasADi model
-(:attr:`~dmeda_ctrl.models.closed_loop.ClosedLoop.core`: kinematic law, its exact rate,
-dynamic controller with ESO compensation, ESO), cut out by :func:`controller_function`
-and used as a native block; the plant is any FMU with the robot's inputs and outputs.
+The robot-specific layer of the co-simulation package. The controller side is the closed
+loop's own CasADi model (:attr:`~dmeda_ctrl.models.closed_loop.ClosedLoop.core`: kinematic
+law, its exact rate, dynamic controller with ESO compensation, ESO), cut out by
+:func:`controller_function` and used as a native block (:func:`controller_block`); the
+plant is any FMU with the robot's inputs and outputs.
 
 Coupling
 --------
@@ -34,18 +35,21 @@ import numpy as np
 
 from dmeda_ctrl.errors import FMUInputError, ModelError
 from dmeda_ctrl.models.monitor import divergence_monitor
+from dmeda_ctrl.models.plant import PLANT_INPUTS, PLANT_STATES
 from dmeda_ctrl.models.results import SimulationResult, assemble_result
 from dmeda_ctrl.options import require_positive
 
 from .blocks import FMUBlock
-from .native import SignalBlock, controller_block
-from .system import System, SystemOptions, SystemResult
+from .native import NativeBlock, SignalBlock
+from .results import SystemResult
+from .system import System, SystemOptions
 
 __all__ = [
     "CANONICAL_NAMES",
     "COUPLINGS",
     "cosimulate",
     "controller_function",
+    "controller_block",
     "resolve_mapping",
     "check_divergence",
 ]
@@ -131,6 +135,59 @@ def controller_function(loop: Any) -> ca.Function:
     )
 
 
+def controller_block(loop: Any, name: str = "ctrl", p: Any = None, x0: Any = None) -> NativeBlock:
+    """The closed loop's controller (kinematic law, dynamic controller, ESO) as a native block.
+
+    Inputs are the measured plant states ``x, y, theta, v, omega``; outputs the wheel torques
+    ``tau_r, tau_l``; states the closed loop's states after the plant's (ESO, controller
+    states); parameters the closed loop's parameter vector (named by its layout).
+
+    Between communication points the controller states advance by forward Euler — the
+    sampled-data controller a digital implementation runs. Measured on the circle
+    reference at h = 1 ms against the continuous loop (CVODES): 2.0e-6 m position
+    difference with Euler, 2.5e-4 m with an RK4 step on the held measurement (the ESO's
+    high gains integrate the held innovation too far); both O(h).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        Closed loop without actuation delay.
+    name : str
+        Instance name.
+    p : array-like, optional
+        Parameter vector (default ``loop.p0``).
+    x0 : array-like, optional
+        Closed-loop initial state (default ``loop.x0()``); entries after the plant's are used.
+
+    Returns
+    -------
+    NativeBlock
+    """
+    fun = controller_function(loop)
+    n_plant = PLANT_STATES.size
+    x_full = loop.x0() if x0 is None else np.asarray(x0, dtype=float).ravel()
+    states = list(loop.state_names[n_plant : loop.n_core])
+    adapted = _as_block_function(fun)
+    return NativeBlock(
+        name,
+        adapted,
+        inputs=PLANT_STATES.names,
+        outputs=PLANT_INPUTS.names,
+        states=states,
+        parameters=loop.parameters.names,
+        x0=x_full[n_plant : loop.n_core],
+        p0=loop.p0 if p is None else p,
+        discretization="euler",
+    )
+
+
+def _as_block_function(fun: ca.Function) -> ca.Function:
+    """``(xc, meas, t, p) -> (tau, xc_dot)`` already has the block signature; name its ports."""
+    ins = [ca.SX.sym(n, fun.sparsity_in(i)) for i, n in enumerate(("x", "u", "t", "p"))]
+    outs = fun(*ins)
+    return ca.Function(fun.name(), ins, list(outs), ["x", "u", "t", "p"], ["y", "xdot"])
+
+
 def _check(handle: Any, names: dict[str, str], need_w: bool, explicit: Mapping[str, str]) -> list[str]:
     required = [names[n] for n in _STATES + _TORQUES] + ([names[n] for n in _W] if need_w else [])
     missing = [n for n in required if n not in handle.variables]
@@ -168,7 +225,7 @@ def cosimulate(
     """Co-simulate the DME-DA controller (a native block) with a plant FMU.
 
     Built on :class:`~dmeda_ctrl.fmu.system.System`: the plant FMU, the controller cut out
-    of the closed loop (:func:`~dmeda_ctrl.fmu.native.controller_block`) and, for a
+    of the closed loop (:func:`controller_block`) and, for a
     time-varying disturbance, a signal block feeding the FMU's ``force_*``/``accel_*``
     inputs, tabulated once over the time grid.
 

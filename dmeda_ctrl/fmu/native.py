@@ -6,8 +6,8 @@
   step costs one CasADi call. Direct feedthrough comes from CasADi's Jacobian sparsity.
 - :class:`SignalBlock`: outputs that are functions of time only, tabulated once over the
   time grid before the first step.
-- :func:`controller_block`: the DME-DA controller (kinematic law, dynamic controller, ESO)
-  cut out of a closed loop.
+The toolbox's own controller as a native block is the robot's:
+:func:`dmeda_ctrl.fmu.master.controller_block`.
 """
 
 from __future__ import annotations
@@ -18,15 +18,15 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from dmeda_ctrl._lazy import moved_names
 from dmeda_ctrl.errors import FMUInputError, ModelError
 from dmeda_ctrl.models.evaluate import BufferedFunction
 from dmeda_ctrl.models.integrators import rk4_expr
-from dmeda_ctrl.models.plant import PLANT_INPUTS, PLANT_STATES
 
 from .blocks import Block, Port, _noop3
 from .values import VariableInfo, check_value
 
-__all__ = ["NativeBlock", "SignalBlock", "controller_block"]
+__all__ = ["NativeBlock", "SignalBlock"]
 
 
 class NativeBlock(Block):
@@ -353,56 +353,6 @@ class SignalBlock(Block):
         return [(f"{self.name}:y", self.y)]
 
 
-def controller_block(loop: Any, name: str = "ctrl", p: Any = None, x0: Any = None) -> NativeBlock:
-    """The closed loop's controller (kinematic law, dynamic controller, ESO) as a native block.
-
-    Inputs are the measured plant states ``x, y, theta, v, omega``; outputs the wheel torques
-    ``tau_r, tau_l``; states the closed loop's states after the plant's (ESO, controller
-    states); parameters the closed loop's parameter vector (named by its layout).
-
-    Between communication points the controller states advance by forward Euler — the
-    sampled-data controller a digital implementation runs. Measured on the circle
-    reference at h = 1 ms against the continuous loop (CVODES): 2.0e-6 m position
-    difference with Euler, 2.5e-4 m with an RK4 step on the held measurement (the ESO's
-    high gains integrate the held innovation too far); both O(h).
-
-    Parameters
-    ----------
-    loop : ClosedLoop
-        Closed loop without actuation delay.
-    name : str
-        Instance name.
-    p : array-like, optional
-        Parameter vector (default ``loop.p0``).
-    x0 : array-like, optional
-        Closed-loop initial state (default ``loop.x0()``); entries after the plant's are used.
-
-    Returns
-    -------
-    NativeBlock
-    """
-    from .master import controller_function  # deferred: master imports this module
-
-    fun = controller_function(loop)
-    n_plant = PLANT_STATES.size
-    x_full = loop.x0() if x0 is None else np.asarray(x0, dtype=float).ravel()
-    states = list(loop.state_names[n_plant : loop.n_core])
-    adapted = _as_block_function(fun)
-    return NativeBlock(
-        name,
-        adapted,
-        inputs=PLANT_STATES.names,
-        outputs=PLANT_INPUTS.names,
-        states=states,
-        parameters=loop.parameters.names,
-        x0=x_full[n_plant : loop.n_core],
-        p0=loop.p0 if p is None else p,
-        discretization="euler",
-    )
-
-
-def _as_block_function(fun: ca.Function) -> ca.Function:
-    """``(xc, meas, t, p) -> (tau, xc_dot)`` already has the block signature; name its ports."""
-    ins = [ca.SX.sym(n, fun.sparsity_in(i)) for i, n in enumerate(("x", "u", "t", "p"))]
-    outs = fun(*ins)
-    return ca.Function(fun.name(), ins, list(outs), ["x", "u", "t", "p"], ["y", "xdot"])
+#: Names that moved to the robot's co-simulation module :mod:`.master` (importable from here
+#: for one more release).
+__getattr__ = moved_names(__name__, {"controller_block": "dmeda_ctrl.fmu.master"})

@@ -1,250 +1,43 @@
 """The co-simulation master's run loop (used by :meth:`dmeda_ctrl.fmu.system.System.run`).
 
-The loop is prepared once — value buffers, connection copies (array slices), the
-evaluation order of the direct-feedthrough blocks, record arrays for every output — so a
-communication step is a fixed list of argument-free foreign calls and array copies. See
-:mod:`.system` for the master algorithm.
+The loop is prepared once (:class:`~dmeda_ctrl.fmu.plan.RunPlan`: value buffers, connection
+copies, the evaluation order of the direct-feedthrough blocks, record arrays for every
+output), so a communication step is a fixed list of argument-free foreign calls and array
+copies. See :mod:`.system` for the master algorithm.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
+from dmeda_ctrl._lazy import moved_names
 from dmeda_ctrl.errors import FMUInputError
 
 from .adapter import FMUStop
-from .blocks import Block, FMUBlock, _noop2
+from .blocks import Block, FMUBlock
 from .events import MEIntegrator
 from .native import NativeBlock, SignalBlock
+from .plan import RunPlan, SystemParts, pull_send
+from .results import SystemResult, check_finite, wall_check
 from .stage import StagePart
 
-if TYPE_CHECKING:
-    from .system import System, SystemResult
+__all__ = ["run_system", "build_result"]
 
-__all__ = ["run_system", "feedthrough_order", "build_result"]
-
+#: Steps between the run-time checks (finite values, wall time).
 _CHECK_EVERY = 256
 
 
-def feedthrough_order(blocks: Sequence[Block], connections: Sequence[Any]) -> tuple[list[Block], int]:
-    """Direct-feedthrough blocks in dependency order, and how many passes resolve them.
-
-    Parameters
-    ----------
-    blocks : sequence of Block
-        All blocks.
-    connections : sequence of Connection
-        The connections.
-
-    Returns
-    -------
-    tuple
-        ``(ordered feedthrough blocks, passes)``; more than one pass only when the blocks
-        depend on each other through outputs without feedthrough (no algebraic loop).
-    """
-    ft = [b for b in blocks if b.feedthrough]
-    names = {b.name for b in ft}
-    needs: dict[str, set[str]] = {b.name: set() for b in ft}
-    by_name = {b.name: b for b in blocks}
-    for c in connections:
-        si, sv = c.source.split(".", 1)
-        ti, tv = c.target.split(".", 1)
-        if ti in names and si in names and si != ti:
-            tb = by_name[ti]
-            if any(tv in tb.depends(o) for o in tb.outputs):
-                needs[ti].add(si)
-    order: list[Block] = []
-    done: set[str] = set()
-    while len(order) < len(ft):
-        ready = [b for b in ft if b.name not in done and needs[b.name] <= done]
-        if not ready:  # mutual dependence without a loop at variable level: iterate passes
-            rest = [b for b in ft if b.name not in done]
-            return order + rest, len(rest)
-        for b in ready:
-            order.append(b)
-            done.add(b.name)
-    return order, 1
-
-
-class _Plan:
-    """Copies, calls and records of one run, prepared once."""
-
-    def __init__(self, system: System, t0: float, h: float, n_steps: int) -> None:
-        self.system = system
-        self.blocks = list(system.blocks.values())
-        self.t0, self.h, self.n = t0, h, n_steps
-        self.grid = t0 + h * np.arange(n_steps + 1)
-        self.options = dict(system.options.__dict__)
-
-    def prepare(self) -> None:
-        t_end = float(self.grid[-1])
-        for b in self.blocks:
-            b.prepare(self.t0, t_end, self.h, self.grid, self.options)
-        self.copies = self._copies()
-        ft, self.passes = feedthrough_order(self.blocks, self.system.connections)
-        self.ft_blocks = ft
-        self.other = [b for b in self.blocks if b not in ft]
-
-    def _copies(self) -> dict[str, list[Callable[[int], None]]]:
-        """Per target block: functions ``f(k)`` copying source outputs into its inputs."""
-        out: dict[str, list[Callable[[int], None]]] = {b.name: [] for b in self.blocks}
-        for c in self.system.connections:
-            si, sv = c.source.split(".", 1)
-            ti, tv = c.target.split(".", 1)
-            src, dst = self.system.blocks[si], self.system.blocks[ti]
-            d_arr, d_sl = dst.input_array(tv)
-            if isinstance(src, SignalBlock) and self.options.get("coupling") != "stage":
-                table, col = src.table, src.output_names.index(sv)
-                out[ti].append(_table_copy(d_arr, d_sl, table, col))
-            else:
-                s_arr, s_sl = src.output_array(sv)
-                out[ti].append(_copy(d_arr, d_sl, s_arr, s_sl))
-        return {k: _merge(v) for k, v in out.items()}
-
-    def exchange_calls(self) -> list[Callable[[int, float], None]]:
-        """Feedthrough blocks in order (copy, send, refresh), then the others (copy, send)."""
-        calls: list[Callable[[int, float], None]] = []
-        for _ in range(self.passes):
-            for b in self.ft_blocks:
-                calls.append(_fused(self.copies[b.name], b.send(), b.refresh()))
-        for b in self.other:
-            if self.copies[b.name]:
-                calls.append(_fused(self.copies[b.name], b.send(), None))
-        return calls
-
-    def records(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
-        recs = []
-        for b in self.blocks:
-            if isinstance(b, SignalBlock):
-                continue  # tabulated beforehand: filled in after the run
-            for key, view in b.records():
-                if view.size:
-                    recs.append((key, view, np.empty((self.n + 1, view.size), dtype=view.dtype)))
-        return recs
-
-
-def _copy(d_arr: np.ndarray, d_sl: slice, s_arr: np.ndarray, s_sl: slice) -> Callable[[int], None]:
-    def copy(k: int) -> None:
-        d_arr[d_sl] = s_arr[s_sl]
-
-    copy.spec = (id(d_arr), d_sl, id(s_arr), s_sl, d_arr, s_arr)  # type: ignore[attr-defined]
-    return copy
-
-
-def _table_copy(d_arr: np.ndarray, d_sl: slice, table: np.ndarray, col: int) -> Callable[[int], None]:
-    def copy(k: int) -> None:
-        d_arr[d_sl] = table[k, col]
-
-    copy.spec = (id(d_arr), d_sl, id(table), slice(col, col + 1), d_arr, table)  # type: ignore[attr-defined]
-    copy.table = True  # type: ignore[attr-defined]
-    return copy
-
-
-def _merge(copies: list[Callable[[int], None]]) -> list[Callable[[int], None]]:
-    """Join copies between the same arrays whose slices continue each other."""
-    out: list[Callable[[int], None]] = []
-    for c in copies:
-        if out:
-            p = out[-1]
-            pd, ps, cd, cs = p.spec[1], p.spec[3], c.spec[1], c.spec[3]  # type: ignore[attr-defined]
-            same = p.spec[0] == c.spec[0] and p.spec[2] == c.spec[2]  # type: ignore[attr-defined]
-            table = getattr(p, "table", False)
-            if same and table == getattr(c, "table", False) and pd.stop == cd.start and ps.stop == cs.start:
-                d_arr, s_arr = c.spec[4], c.spec[5]  # type: ignore[attr-defined]
-                dsl, ssl = slice(pd.start, cd.stop), slice(ps.start, cs.stop)
-                if table:
-                    merged = _table_slice_copy(d_arr, dsl, s_arr, ssl)
-                else:
-                    merged = _copy(d_arr, dsl, s_arr, ssl)
-                out[-1] = merged
-                continue
-        out.append(c)
-    return out
-
-
-def _table_slice_copy(
-    d_arr: np.ndarray, d_sl: slice, table: np.ndarray, cols: slice
-) -> Callable[[int], None]:
-    def copy(k: int) -> None:
-        d_arr[d_sl] = table[k, cols]
-
-    copy.spec = (id(d_arr), d_sl, id(table), cols, d_arr, table)  # type: ignore[attr-defined]
-    copy.table = True  # type: ignore[attr-defined]
-    return copy
-
-
-def _fused(
-    copies: list[Callable[[int], None]],
-    send: Callable[[int, float], None],
-    refresh: Callable[[int, float], None] | None,
-) -> Callable[[int, float], None]:
-    """One call per block and step: the input copies (inlined), send, refresh."""
-    specs = [(c.spec[4], c.spec[1], c.spec[5], c.spec[3], getattr(c, "table", False)) for c in copies]  # type: ignore[attr-defined]
-    plain = tuple((d, ds, s, ss) for d, ds, s, ss, tab in specs if not tab)
-    tables = tuple((d, ds, s, ss) for d, ds, s, ss, tab in specs if tab)
-    snd = None if send is _noop2 else send
-    if len(plain) == 1 and not tables and snd is None and refresh is not None:
-        (d0, ds0, s0, ss0), r = plain[0], refresh
-
-        def copy_refresh(k: int, t: float) -> None:
-            d0[ds0] = s0[ss0]
-            r(k, t)
-
-        return copy_refresh
-
-    def fused(k: int, t: float) -> None:
-        for d, ds, src, ss in plain:
-            d[ds] = src[ss]
-        for d, ds, src, ss in tables:
-            d[ds] = src[k, ss]
-        if snd is not None:
-            snd(k, t)
-        if refresh is not None:
-            refresh(k, t)
-
-    return fused
-
-
-def _pull_send(
-    copies: list[Callable[[int], None]], send: Callable[[int, float], None]
-) -> Callable[[int, float], None]:
-    if len(copies) == 1:
-        c0 = copies[0]
-
-        def one(k: int, t: float) -> None:
-            c0(k)
-            send(k, t)
-
-        return one
-    if len(copies) == 2:
-        c0, c1 = copies
-
-        def two(k: int, t: float) -> None:
-            c0(k)
-            c1(k)
-            send(k, t)
-
-        return two
-
-    def many(k: int, t: float) -> None:
-        for c in copies:
-            c(k)
-        send(k, t)
-
-    return many
-
-
-def run_system(system: System, t0: float, h: float, n_steps: int) -> SystemResult:
+def run_system(system: SystemParts, t0: float, h: float, n_steps: int) -> SystemResult:
     """Prepare, initialise and run *system* (see :meth:`System.run`).
 
     Parameters
     ----------
     system : System
-        A checked system.
+        A checked system (its blocks, connections and options).
     t0, h : float
         Start time and communication step [s].
     n_steps : int
@@ -255,7 +48,7 @@ def run_system(system: System, t0: float, h: float, n_steps: int) -> SystemResul
     SystemResult
     """
     wall = time.perf_counter()
-    plan = _Plan(system, t0, h, n_steps)
+    plan = RunPlan(system, t0, h, n_steps)
     plan.prepare()
     stopped: dict[str, Any] | None = None
     recs: list[tuple[str, np.ndarray, np.ndarray]] = []
@@ -282,7 +75,7 @@ def run_system(system: System, t0: float, h: float, n_steps: int) -> SystemResul
     return result
 
 
-def _initialise(plan: _Plan) -> None:
+def _initialise(plan: RunPlan) -> None:
     """Exchange in Initialization Mode (two passes settle feedthrough chains), then leave it."""
     calls = plan.exchange_calls()
     for _ in range(2):
@@ -292,7 +85,7 @@ def _initialise(plan: _Plan) -> None:
         b.finish_initialization()
 
 
-def _loop_zoh(plan: _Plan, recs: list[Any], wall: float) -> tuple[int, dict[str, Any] | None, float]:
+def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[str, Any] | None, float]:
     exchange = plan.exchange_calls()
     gs = plan.system.options.order == "gauss-seidel"
     seq = [b for b in (_sequence(plan) if gs else plan.blocks) if not isinstance(b, SignalBlock)]
@@ -301,8 +94,6 @@ def _loop_zoh(plan: _Plan, recs: list[Any], wall: float) -> tuple[int, dict[str,
     rec_pairs = [(view, arr) for _, view, arr in recs]
     t0, h, n = plan.t0, plan.h, plan.n
     timeout = plan.system.options.timeout
-    from .system import check_finite, wall_check
-
     floats = {key: arr for key, _, arr in recs if arr.dtype.kind == "f"}
     started = time.perf_counter()
     last, k, i = -1, 0, 0
@@ -339,7 +130,7 @@ def _loop_zoh(plan: _Plan, recs: list[Any], wall: float) -> tuple[int, dict[str,
 
 
 def _finish_step(
-    plan: _Plan,
+    plan: RunPlan,
     exchange: list[Any],
     rec_pairs: list[Any],
     pre: list[Any],
@@ -372,7 +163,7 @@ def _stop(stop: FMUStop) -> dict[str, Any]:
     return {"kind": stop.kind, "instance": stop.instance, "t": stop.t, "message": str(stop)}
 
 
-def _sequence(plan: _Plan) -> list[Block]:
+def _sequence(plan: RunPlan) -> list[Block]:
     names = plan.system.options.sequence or tuple(plan.system.blocks)
     unknown = [n for n in names if n not in plan.system.blocks]
     if unknown or len(set(names)) != len(names):
@@ -381,11 +172,11 @@ def _sequence(plan: _Plan) -> list[Block]:
     return [plan.system.blocks[n] for n in names] + rest
 
 
-def _pre_advance(plan: _Plan, b: Block, gs: bool) -> Callable[[int, float], None]:
+def _pre_advance(plan: RunPlan, b: Block, gs: bool) -> Callable[[int, float], None]:
     """Gauss–Seidel: copy the latest source values in (and re-evaluate a native block) first."""
     if not gs:
         return _noop
-    pull = _pull_send(plan.copies[b.name], b.send()) if plan.copies[b.name] else _noop
+    pull = pull_send(plan.copies[b.name], b.send()) if plan.copies[b.name] else _noop
     if isinstance(b, NativeBlock) and b.feedthrough:
         refresh = b.refresh()
 
@@ -401,10 +192,8 @@ def _noop(k: int, t: float) -> None:
     return None
 
 
-def _loop_stage(plan: _Plan, recs: list[Any], wall: float) -> tuple[int, dict[str, Any] | None, float]:
+def _loop_stage(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[str, Any] | None, float]:
     """Monolithic RK4 over all continuous states, values exchanged at every stage."""
-    from .system import check_finite, wall_check
-
     part = StagePart(plan)
     o = plan.system.options
     integ = MEIntegrator(
@@ -442,7 +231,7 @@ def _loop_stage(plan: _Plan, recs: list[Any], wall: float) -> tuple[int, dict[st
 
 
 def build_result(
-    plan: _Plan,
+    plan: RunPlan,
     recs: list[tuple[str, np.ndarray, np.ndarray]],
     k_done: int,
     stopped: dict[str, Any] | None,
@@ -453,7 +242,7 @@ def build_result(
 
     Parameters
     ----------
-    plan : _Plan
+    plan : RunPlan
         The run's plan.
     recs : list
         ``(key, view, record array)`` per recorded buffer.
@@ -468,8 +257,6 @@ def build_result(
     -------
     SystemResult
     """
-    from .system import SystemResult
-
     n = k_done + 1
     by_key = {key: arr[:n] for key, _, arr in recs}
     outputs: dict[str, np.ndarray] = {}
@@ -510,3 +297,7 @@ def build_result(
         "connections": [str(c) for c in plan.system.connections],
     }
     return SystemResult(plan.grid[:n].copy(), outputs, states, stopped, meta)
+
+
+#: Names that moved to :mod:`.plan` (importable from here for one more release).
+__getattr__ = moved_names(__name__, {"feedthrough_order": "dmeda_ctrl.fmu.plan"})

@@ -2,7 +2,7 @@
 
 Reads an SSP System Structure Description — a ``.ssd`` file, or the ``SystemStructure.ssd``
 of an ``.ssp`` archive with its FMUs under ``resources/`` — into a
-:class:`~dmeda_ctrl.fmu.systemfile.SystemSpec`: the FMU components of the top-level system
+:class:`~dmeda_ctrl.fmu.systemspec.SystemSpec`: the FMU components of the top-level system
 (``ssd:Component`` with an FMU ``source``), the connections between their connectors
 (``ssd:Connection``) and parameter values bound inline (``ssd:ParameterBindings`` →
 ``ssv:ParameterSet``) or from a referenced ``.ssv`` file. Not read (refused with a message
@@ -28,7 +28,7 @@ from dmeda_ctrl.errors import FMUInputError, LimitError
 from dmeda_ctrl.io import fmu_temp_prefix, read_bytes_file
 
 from .reader import _DECODE_ERRORS, check_archive_sizes, check_members
-from .systemfile import SystemSpec
+from .systemspec import SystemSpec
 
 __all__ = ["read_ssp", "read_ssd"]
 

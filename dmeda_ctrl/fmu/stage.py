@@ -11,16 +11,14 @@ together (indicators stacked; at an event every FMU runs its event iteration).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from .adapter import EventInfo, FMUStop
 from .blocks import FMUBlock
 from .native import NativeBlock, SignalBlock
-
-if TYPE_CHECKING:
-    from .runner import _Plan
+from .plan import RunPlan, pull_send
 
 __all__ = ["StagePart"]
 
@@ -30,13 +28,11 @@ class StagePart:
 
     Parameters
     ----------
-    plan : _Plan
+    plan : RunPlan
         A prepared, initialised run plan with ``coupling="stage"``.
     """
 
-    def __init__(self, plan: _Plan) -> None:
-        from .runner import _pull_send
-
+    def __init__(self, plan: RunPlan) -> None:
         self.plan = plan
         self.fmus = [b for b in plan.blocks if isinstance(b, FMUBlock)]
         self.natives = [b for b in plan.blocks if isinstance(b, NativeBlock)]
@@ -48,13 +44,13 @@ class StagePart:
         self.n_indicators = sum(b.adapter.n_indicators for b in self.fmus)
         ft = {b.name for b in plan.ft_blocks}
         self._ft = [
-            (_pull_send(plan.copies[b.name], b.send()), b.refresh()) for b in plan.ft_blocks
+            (pull_send(plan.copies[b.name], b.send()), b.refresh()) for b in plan.ft_blocks
         ] * plan.passes
         self._plain_refresh = [
             b.refresh() for b in plan.blocks if b.name not in ft and not isinstance(b, SignalBlock)
         ]
         self._plain_send = [
-            _pull_send(plan.copies[b.name], b.send())
+            pull_send(plan.copies[b.name], b.send())
             for b in plan.blocks
             if b.name not in ft and plan.copies[b.name]
         ]

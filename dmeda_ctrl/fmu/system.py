@@ -32,7 +32,7 @@ zero-order hold.
 
 Outputs are recorded at every communication point (CSV columns ``time,<instance>.<output>``).
 A run whose values become non-finite raises :class:`~dmeda_ctrl.errors.DivergenceError`
-(:func:`check_finite`); a terminate request or a discarded step of an FMU ends the run
+(:func:`~dmeda_ctrl.fmu.results.check_finite`); a terminate request or a discarded step of an FMU ends the run
 early with what was computed so far (:attr:`SystemResult.stopped`).
 """
 
@@ -40,24 +40,20 @@ from __future__ import annotations
 
 import difflib
 import math
-import os
-import time
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
-from dmeda_ctrl.errors import DivergenceError, FMUInputError, SimulationError
-from dmeda_ctrl.io import atomic_write_text
+from dmeda_ctrl._lazy import moved_names
+from dmeda_ctrl.errors import FMUInputError
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import require_choice, require_positive
 
 from .blocks import Block, FMUBlock
 from .events import SOLVERS
 from .native import NativeBlock, SignalBlock
-from .values import flat_columns
+from .results import SystemResult
+from .runner import run_system
 
 __all__ = [
     "Connection",
@@ -66,14 +62,11 @@ __all__ = [
     "SystemResult",
     "ORDERS",
     "COUPLINGS",
-    "check_finite",
     "find_algebraic_loop",
 ]
 
 ORDERS = ("jacobi", "gauss-seidel")
 COUPLINGS = ("zoh", "stage")
-#: Steps between the run-time checks (finite values, wall time).
-_CHECK_EVERY = 256
 
 
 @dataclass(frozen=True)
@@ -137,134 +130,6 @@ class SystemOptions:
                 require_positive(name, getattr(self, name), error=FMUInputError)
         require_positive("tolerance", self.tolerance, error=FMUInputError)
         require_positive("event_tolerance", self.event_tolerance, error=FMUInputError)
-
-
-@dataclass(frozen=True, eq=False)
-class SystemResult:
-    """Recorded outputs of a system run.
-
-    Attributes
-    ----------
-    time : ndarray (N,)
-        Communication points [s].
-    outputs : dict
-        ``"instance.output"`` -> array ``(N,)`` or ``(N, *shape)`` (FMI 3 arrays).
-    states : dict
-        Native block name -> states array ``(N, n)`` (names in ``meta["blocks"]``).
-    stopped : dict or None
-        ``kind`` (``terminate``/``discard``), ``instance``, ``t``, ``message`` when an FMU
-        ended the run early; the arrays then end at the last complete communication point.
-    meta : dict
-        Steps, step, order, coupling, wall time, steps per second, per-block facts.
-    """
-
-    time: np.ndarray
-    outputs: dict[str, np.ndarray]
-    states: dict[str, np.ndarray]
-    stopped: dict[str, Any] | None = None
-    meta: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def complete(self) -> bool:
-        """True when the run reached its stop time."""
-        return self.stopped is None
-
-    def columns(self) -> dict[str, np.ndarray]:
-        """Flat CSV columns: ``time`` and one per scalar (``y[1]``, ``y[2]`` for arrays).
-
-        Returns
-        -------
-        dict
-        """
-        return {"time": self.time, **flat_columns(self.outputs.items())}
-
-    def to_csv(self, path: str | os.PathLike[str]) -> None:
-        """Write :meth:`columns` as CSV (atomically).
-
-        Parameters
-        ----------
-        path : path
-            Target file.
-        """
-        cols = self.columns()
-        lines = [",".join(cols)]
-        values = list(cols.values())
-        for i in range(self.time.size):
-            lines.append(",".join(_cell(v[i]) for v in values))
-        atomic_write_text(path, "\n".join(lines) + "\n")
-
-    def final(self) -> dict[str, Any]:
-        """Last value of every output (lists for arrays).
-
-        Returns
-        -------
-        dict
-        """
-        return {k: _jsonable(v[-1]) for k, v in self.outputs.items()}
-
-    def to_dict(self) -> dict[str, Any]:
-        """Run summary (no time series).
-
-        Returns
-        -------
-        dict
-        """
-        return {
-            "t_start": float(self.time[0]),
-            "t_end": float(self.time[-1]),
-            "samples": int(self.time.size),
-            "complete": self.complete,
-            "stopped": self.stopped,
-            "final": self.final(),
-            "meta": self.meta,
-        }
-
-
-def _cell(v: Any) -> str:
-    if isinstance(v, (float, np.floating)):
-        return f"{float(v):.12g}"
-    if isinstance(v, (bool, np.bool_)):
-        return "1" if v else "0"
-    if isinstance(v, str):
-        return '"' + v.replace('"', '""') + '"'
-    return str(v)
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, np.ndarray):
-        return [_jsonable(x) for x in v.tolist()]
-    if isinstance(v, (np.bool_, bool)):
-        return bool(v)
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, (np.floating, float)):
-        return float(v)
-    return v
-
-
-def check_finite(times: np.ndarray, arrays: Mapping[str, np.ndarray], upto: int) -> None:
-    """Raise :class:`DivergenceError` at the first non-finite value in rows ``[0, upto]``.
-
-    The one numerical-validity check of the co-simulation master (the simulation
-    monitor can take its place).
-
-    Parameters
-    ----------
-    times : ndarray
-        Communication points.
-    arrays : mapping
-        Name -> float record array ``(N, m)``.
-    upto : int
-        Last row to check.
-    """
-    for name, arr in arrays.items():
-        block = arr[: upto + 1]
-        if block.dtype.kind == "f" and not np.all(np.isfinite(block)):
-            row = int(np.argmax(~np.all(np.isfinite(block.reshape(block.shape[0], -1)), axis=1)))
-            t = float(times[row])
-            raise DivergenceError(
-                f"diverged at t = {t:.6g} s: non-finite value of {name}", t=t, reason=f"non-finite {name}"
-            )
 
 
 def _split(name: str, what: str) -> tuple[str, str]:
@@ -479,8 +344,6 @@ class System:
         check_limit("samples", n_steps + 1, f"co-simulating {duration:g} s at a step of {step:g} s")
         if not self._checked:
             self.check()
-        from .runner import run_system
-
         return run_system(self, float(start_time), step, n_steps)
 
 
@@ -491,41 +354,13 @@ def _settable(block: Block, what: str, var: str) -> None:
         raise FMUInputError(f"{what} of {block.name}.{var}: not supported for {block.kind} blocks")
 
 
-def load_path(base: Path, value: Any, what: str) -> Path:
-    """Resolve a path of a system file relative to the file's folder.
-
-    Parameters
-    ----------
-    base : Path
-        Folder of the system file.
-    value : object
-        The path as written.
-    what : str
-        For messages.
-
-    Returns
-    -------
-    Path
-    """
-    if not isinstance(value, str) or not value.strip():
-        raise FMUInputError(f"{what}: expected a path string, got {value!r}")
-    p = Path(value).expanduser()
-    return p if p.is_absolute() else base / p
-
-
-def wall_check(started: float, timeout: float | None, t: float) -> None:
-    """Raise :class:`SimulationError` when the wall-time limit is exceeded.
-
-    Parameters
-    ----------
-    started : float
-        ``time.perf_counter()`` at the start.
-    timeout : float or None
-        Limit [s].
-    t : float
-        Simulated time reached [s], for the message.
-    """
-    if timeout is not None and time.perf_counter() - started > timeout:
-        raise SimulationError(
-            f"the run exceeded its wall-time limit of {timeout:g} s at t = {t:.6g} s (--timeout)"
-        )
+#: Names that moved (importable from here for one more release): the run-time checks to
+#: :mod:`.results`, the path rule of system files to :mod:`.systemfile`.
+__getattr__ = moved_names(
+    __name__,
+    {
+        "check_finite": "dmeda_ctrl.fmu.results",
+        "wall_check": "dmeda_ctrl.fmu.results",
+        "load_path": "dmeda_ctrl.fmu.systemfile",
+    },
+)

@@ -34,8 +34,7 @@ mean"), paths are resolved relative to the file, and problems are one-line
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -46,44 +45,18 @@ from dmeda_ctrl.io import read_text_file
 from dmeda_ctrl.options import check_unknown
 
 from .blocks import Block, FMUBlock
-from .native import controller_block
+from .master import controller_block
+from .ssp import read_ssp
 from .system import System, SystemOptions
+from .systemspec import SystemSpec
 
-__all__ = ["SystemSpec", "load_system", "read_system_file", "build_system", "BLOCK_KINDS"]
+__all__ = ["SystemSpec", "load_system", "read_system_file", "build_system", "load_path", "BLOCK_KINDS"]
 
 _TOP = ("fmus", "blocks", "connections", "parameters", "start", "simulation")
 _SIMULATION: tuple[str, ...] = ("step", "duration", "start_time", "order", "coupling", "solver", "me_step")
 _SIMULATION += ("tolerance", "event_tolerance", "fmu_tolerance", "timeout", "sequence")
 #: Native block kinds a system file can name.
 BLOCK_KINDS = ("dmeda-controller",)
-
-
-@dataclass
-class SystemSpec:
-    """A parsed system description (TOML or SSP).
-
-    Attributes
-    ----------
-    source : Path
-        The file it came from.
-    fmus : dict
-        Instance -> ``{"path": Path, "interface": str}``.
-    blocks : dict
-        Instance -> native block description (``kind`` and its options).
-    connections : list of (str, str)
-    parameters, start, simulation : dict
-    cleanup : list of callables
-        Run when the system is closed (temporary extraction of an ``.ssp``).
-    """
-
-    source: Path
-    fmus: dict[str, dict[str, Any]] = field(default_factory=dict)
-    blocks: dict[str, dict[str, Any]] = field(default_factory=dict)
-    connections: list[tuple[str, str]] = field(default_factory=list)
-    parameters: dict[str, Any] = field(default_factory=dict)
-    start: dict[str, Any] = field(default_factory=dict)
-    simulation: dict[str, Any] = field(default_factory=dict)
-    cleanup: list[Callable[[], None]] = field(default_factory=list)
 
 
 def _table(data: Mapping[str, Any], key: str, name: str) -> dict[str, Any]:
@@ -93,9 +66,29 @@ def _table(data: Mapping[str, Any], key: str, name: str) -> dict[str, Any]:
     return dict(value)
 
 
-def _fmus(data: Mapping[str, Any], base: Path, name: str) -> dict[str, dict[str, Any]]:
-    from .system import load_path
+def load_path(base: Path, value: Any, what: str) -> Path:
+    """Resolve a path of a system file relative to the file's folder.
 
+    Parameters
+    ----------
+    base : Path
+        Folder of the system file.
+    value : object
+        The path as written.
+    what : str
+        For messages.
+
+    Returns
+    -------
+    Path
+    """
+    if not isinstance(value, str) or not value.strip():
+        raise FMUInputError(f"{what}: expected a path string, got {value!r}")
+    p = Path(value).expanduser()
+    return p if p.is_absolute() else base / p
+
+
+def _fmus(data: Mapping[str, Any], base: Path, name: str) -> dict[str, dict[str, Any]]:
     out = {}
     for inst, value in _table(data, "fmus", name).items():
         if isinstance(value, str):
@@ -142,8 +135,6 @@ def read_system_file(path: str | os.PathLike[str]) -> SystemSpec:
     """
     path = Path(path)
     if path.suffix.lower() in (".ssd", ".ssp"):
-        from .ssp import read_ssp
-
         return read_ssp(path)
     try:
         text = read_text_file(path, "system file", error=FMUInputError)

@@ -1,0 +1,276 @@
+"""The prepared plan of a system run: value copies, feedthrough order, exchange calls.
+
+A run is prepared once — every block's buffers, the connection copies (array slices, merged
+where they continue each other), the evaluation order of the direct-feedthrough blocks and
+the record arrays — so that a communication step of :mod:`.runner` (and every stage of the
+``"stage"`` coupling, :mod:`.stage`) is a fixed list of argument-free foreign calls and
+array copies.  The plan reads a system's ``blocks``, ``connections`` and ``options``
+(:class:`~dmeda_ctrl.fmu.system.System`); it does not import the system module, which
+runs it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, Protocol
+
+import numpy as np
+
+from .blocks import Block, _noop2
+from .native import SignalBlock
+
+__all__ = ["RunPlan", "SystemParts", "feedthrough_order", "pull_send"]
+
+
+class SystemParts(Protocol):
+    """What a run plan reads of a system (:class:`~dmeda_ctrl.fmu.system.System` has it)."""
+
+    blocks: Mapping[str, Block]
+    connections: Sequence[Any]
+    options: Any
+
+
+def feedthrough_order(blocks: Sequence[Block], connections: Sequence[Any]) -> tuple[list[Block], int]:
+    """Direct-feedthrough blocks in dependency order, and how many passes resolve them.
+
+    Parameters
+    ----------
+    blocks : sequence of Block
+        All blocks.
+    connections : sequence of Connection
+        The connections.
+
+    Returns
+    -------
+    tuple
+        ``(ordered feedthrough blocks, passes)``; more than one pass only when the blocks
+        depend on each other through outputs without feedthrough (no algebraic loop).
+    """
+    ft = [b for b in blocks if b.feedthrough]
+    names = {b.name for b in ft}
+    needs: dict[str, set[str]] = {b.name: set() for b in ft}
+    by_name = {b.name: b for b in blocks}
+    for c in connections:
+        si, sv = c.source.split(".", 1)
+        ti, tv = c.target.split(".", 1)
+        if ti in names and si in names and si != ti:
+            tb = by_name[ti]
+            if any(tv in tb.depends(o) for o in tb.outputs):
+                needs[ti].add(si)
+    order: list[Block] = []
+    done: set[str] = set()
+    while len(order) < len(ft):
+        ready = [b for b in ft if b.name not in done and needs[b.name] <= done]
+        if not ready:  # mutual dependence without a loop at variable level: iterate passes
+            rest = [b for b in ft if b.name not in done]
+            return order + rest, len(rest)
+        for b in ready:
+            order.append(b)
+            done.add(b.name)
+    return order, 1
+
+
+class RunPlan:
+    """Copies, calls and records of one run, prepared once.
+
+    Parameters
+    ----------
+    system : SystemParts
+        The checked system (its blocks, connections and options).
+    t0, h : float
+        Start time and communication step [s].
+    n_steps : int
+        Communication steps.
+    """
+
+    def __init__(self, system: SystemParts, t0: float, h: float, n_steps: int) -> None:
+        self.system = system
+        self.blocks = list(system.blocks.values())
+        self.t0, self.h, self.n = t0, h, n_steps
+        self.grid = t0 + h * np.arange(n_steps + 1)
+        self.options = dict(system.options.__dict__)
+
+    def prepare(self) -> None:
+        """Prepare every block, the copies and the feedthrough order (once, before the run)."""
+        t_end = float(self.grid[-1])
+        for b in self.blocks:
+            b.prepare(self.t0, t_end, self.h, self.grid, self.options)
+        self.copies = self._copies()
+        ft, self.passes = feedthrough_order(self.blocks, self.system.connections)
+        self.ft_blocks = ft
+        self.other = [b for b in self.blocks if b not in ft]
+
+    def _copies(self) -> dict[str, list[Callable[[int], None]]]:
+        """Per target block: functions ``f(k)`` copying source outputs into its inputs."""
+        out: dict[str, list[Callable[[int], None]]] = {b.name: [] for b in self.blocks}
+        for c in self.system.connections:
+            si, sv = c.source.split(".", 1)
+            ti, tv = c.target.split(".", 1)
+            src, dst = self.system.blocks[si], self.system.blocks[ti]
+            d_arr, d_sl = dst.input_array(tv)
+            if isinstance(src, SignalBlock) and self.options.get("coupling") != "stage":
+                table, col = src.table, src.output_names.index(sv)
+                out[ti].append(_table_copy(d_arr, d_sl, table, col))
+            else:
+                s_arr, s_sl = src.output_array(sv)
+                out[ti].append(_copy(d_arr, d_sl, s_arr, s_sl))
+        return {k: _merge(v) for k, v in out.items()}
+
+    def exchange_calls(self) -> list[Callable[[int, float], None]]:
+        """Feedthrough blocks in order (copy, send, refresh), then the others (copy, send).
+
+        Returns
+        -------
+        list of callable
+            ``call(k, t)`` per block, to run in this order at each communication point.
+        """
+        calls: list[Callable[[int, float], None]] = []
+        for _ in range(self.passes):
+            for b in self.ft_blocks:
+                calls.append(_fused(self.copies[b.name], b.send(), b.refresh()))
+        for b in self.other:
+            if self.copies[b.name]:
+                calls.append(_fused(self.copies[b.name], b.send(), None))
+        return calls
+
+    def records(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """Record arrays of every block's outputs and states (signals are filled in later).
+
+        Returns
+        -------
+        list of tuple
+            ``(key, live view, record array (n_steps + 1, size))``.
+        """
+        recs = []
+        for b in self.blocks:
+            if isinstance(b, SignalBlock):
+                continue  # tabulated beforehand: filled in after the run
+            for key, view in b.records():
+                if view.size:
+                    recs.append((key, view, np.empty((self.n + 1, view.size), dtype=view.dtype)))
+        return recs
+
+
+def _copy(d_arr: np.ndarray, d_sl: slice, s_arr: np.ndarray, s_sl: slice) -> Callable[[int], None]:
+    def copy(k: int) -> None:
+        d_arr[d_sl] = s_arr[s_sl]
+
+    copy.spec = (id(d_arr), d_sl, id(s_arr), s_sl, d_arr, s_arr)  # type: ignore[attr-defined]
+    return copy
+
+
+def _table_copy(d_arr: np.ndarray, d_sl: slice, table: np.ndarray, col: int) -> Callable[[int], None]:
+    def copy(k: int) -> None:
+        d_arr[d_sl] = table[k, col]
+
+    copy.spec = (id(d_arr), d_sl, id(table), slice(col, col + 1), d_arr, table)  # type: ignore[attr-defined]
+    copy.table = True  # type: ignore[attr-defined]
+    return copy
+
+
+def _merge(copies: list[Callable[[int], None]]) -> list[Callable[[int], None]]:
+    """Join copies between the same arrays whose slices continue each other."""
+    out: list[Callable[[int], None]] = []
+    for c in copies:
+        if out:
+            p = out[-1]
+            pd, ps, cd, cs = p.spec[1], p.spec[3], c.spec[1], c.spec[3]  # type: ignore[attr-defined]
+            same = p.spec[0] == c.spec[0] and p.spec[2] == c.spec[2]  # type: ignore[attr-defined]
+            table = getattr(p, "table", False)
+            if same and table == getattr(c, "table", False) and pd.stop == cd.start and ps.stop == cs.start:
+                d_arr, s_arr = c.spec[4], c.spec[5]  # type: ignore[attr-defined]
+                dsl, ssl = slice(pd.start, cd.stop), slice(ps.start, cs.stop)
+                if table:
+                    merged = _table_slice_copy(d_arr, dsl, s_arr, ssl)
+                else:
+                    merged = _copy(d_arr, dsl, s_arr, ssl)
+                out[-1] = merged
+                continue
+        out.append(c)
+    return out
+
+
+def _table_slice_copy(
+    d_arr: np.ndarray, d_sl: slice, table: np.ndarray, cols: slice
+) -> Callable[[int], None]:
+    def copy(k: int) -> None:
+        d_arr[d_sl] = table[k, cols]
+
+    copy.spec = (id(d_arr), d_sl, id(table), cols, d_arr, table)  # type: ignore[attr-defined]
+    copy.table = True  # type: ignore[attr-defined]
+    return copy
+
+
+def _fused(
+    copies: list[Callable[[int], None]],
+    send: Callable[[int, float], None],
+    refresh: Callable[[int, float], None] | None,
+) -> Callable[[int, float], None]:
+    """One call per block and step: the input copies (inlined), send, refresh."""
+    specs = [(c.spec[4], c.spec[1], c.spec[5], c.spec[3], getattr(c, "table", False)) for c in copies]  # type: ignore[attr-defined]
+    plain = tuple((d, ds, s, ss) for d, ds, s, ss, tab in specs if not tab)
+    tables = tuple((d, ds, s, ss) for d, ds, s, ss, tab in specs if tab)
+    snd = None if send is _noop2 else send
+    if len(plain) == 1 and not tables and snd is None and refresh is not None:
+        (d0, ds0, s0, ss0), r = plain[0], refresh
+
+        def copy_refresh(k: int, t: float) -> None:
+            d0[ds0] = s0[ss0]
+            r(k, t)
+
+        return copy_refresh
+
+    def fused(k: int, t: float) -> None:
+        for d, ds, src, ss in plain:
+            d[ds] = src[ss]
+        for d, ds, src, ss in tables:
+            d[ds] = src[k, ss]
+        if snd is not None:
+            snd(k, t)
+        if refresh is not None:
+            refresh(k, t)
+
+    return fused
+
+
+def pull_send(
+    copies: list[Callable[[int], None]], send: Callable[[int, float], None]
+) -> Callable[[int, float], None]:
+    """One call copying a block's inputs in (the plan's copies of it), then sending them.
+
+    Parameters
+    ----------
+    copies : list of callable
+        ``copy(k)`` per connection into the block (:attr:`RunPlan.copies`).
+    send : callable
+        The block's ``send(k, t)``.
+
+    Returns
+    -------
+    callable
+        ``pull(k, t)``.
+    """
+    if len(copies) == 1:
+        c0 = copies[0]
+
+        def one(k: int, t: float) -> None:
+            c0(k)
+            send(k, t)
+
+        return one
+    if len(copies) == 2:
+        c0, c1 = copies
+
+        def two(k: int, t: float) -> None:
+            c0(k)
+            c1(k)
+            send(k, t)
+
+        return two
+
+    def many(k: int, t: float) -> None:
+        for c in copies:
+            c(k)
+        send(k, t)
+
+    return many

@@ -1,0 +1,171 @@
+"""What a system run gives, and the checks during it.
+
+:class:`SystemResult` holds the outputs recorded at every communication point (CSV columns
+``time,<instance>.<output>``); :func:`check_finite` raises
+:class:`~dmeda_ctrl.errors.DivergenceError` at the first non-finite value and
+:func:`wall_check` ends a run beyond its wall-time limit.  Used by :mod:`.runner`, returned
+by :meth:`dmeda_ctrl.fmu.system.System.run`.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dmeda_ctrl.errors import DivergenceError, SimulationError
+from dmeda_ctrl.io import atomic_write_text
+
+from .values import flat_columns
+
+__all__ = ["SystemResult", "check_finite", "wall_check"]
+
+
+@dataclass(frozen=True, eq=False)
+class SystemResult:
+    """Recorded outputs of a system run.
+
+    Attributes
+    ----------
+    time : ndarray (N,)
+        Communication points [s].
+    outputs : dict
+        ``"instance.output"`` -> array ``(N,)`` or ``(N, *shape)`` (FMI 3 arrays).
+    states : dict
+        Native block name -> states array ``(N, n)`` (names in ``meta["blocks"]``).
+    stopped : dict or None
+        ``kind`` (``terminate``/``discard``), ``instance``, ``t``, ``message`` when an FMU
+        ended the run early; the arrays then end at the last complete communication point.
+    meta : dict
+        Steps, step, order, coupling, wall time, steps per second, per-block facts.
+    """
+
+    time: np.ndarray
+    outputs: dict[str, np.ndarray]
+    states: dict[str, np.ndarray]
+    stopped: dict[str, Any] | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def complete(self) -> bool:
+        """True when the run reached its stop time."""
+        return self.stopped is None
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Flat CSV columns: ``time`` and one per scalar (``y[1]``, ``y[2]`` for arrays).
+
+        Returns
+        -------
+        dict
+        """
+        return {"time": self.time, **flat_columns(self.outputs.items())}
+
+    def to_csv(self, path: str | os.PathLike[str]) -> None:
+        """Write :meth:`columns` as CSV (atomically).
+
+        Parameters
+        ----------
+        path : path
+            Target file.
+        """
+        cols = self.columns()
+        lines = [",".join(cols)]
+        values = list(cols.values())
+        for i in range(self.time.size):
+            lines.append(",".join(_cell(v[i]) for v in values))
+        atomic_write_text(path, "\n".join(lines) + "\n")
+
+    def final(self) -> dict[str, Any]:
+        """Last value of every output (lists for arrays).
+
+        Returns
+        -------
+        dict
+        """
+        return {k: _jsonable(v[-1]) for k, v in self.outputs.items()}
+
+    def to_dict(self) -> dict[str, Any]:
+        """Run summary (no time series).
+
+        Returns
+        -------
+        dict
+        """
+        return {
+            "t_start": float(self.time[0]),
+            "t_end": float(self.time[-1]),
+            "samples": int(self.time.size),
+            "complete": self.complete,
+            "stopped": self.stopped,
+            "final": self.final(),
+            "meta": self.meta,
+        }
+
+
+def _cell(v: Any) -> str:
+    if isinstance(v, (float, np.floating)):
+        return f"{float(v):.12g}"
+    if isinstance(v, (bool, np.bool_)):
+        return "1" if v else "0"
+    if isinstance(v, str):
+        return '"' + v.replace('"', '""') + '"'
+    return str(v)
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, np.ndarray):
+        return [_jsonable(x) for x in v.tolist()]
+    if isinstance(v, (np.bool_, bool)):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, (np.floating, float)):
+        return float(v)
+    return v
+
+
+def check_finite(times: np.ndarray, arrays: Mapping[str, np.ndarray], upto: int) -> None:
+    """Raise :class:`DivergenceError` at the first non-finite value in rows ``[0, upto]``.
+
+    The one numerical-validity check of the co-simulation master (the simulation
+    monitor can take its place).
+
+    Parameters
+    ----------
+    times : ndarray
+        Communication points.
+    arrays : mapping
+        Name -> float record array ``(N, m)``.
+    upto : int
+        Last row to check.
+    """
+    for name, arr in arrays.items():
+        block = arr[: upto + 1]
+        if block.dtype.kind == "f" and not np.all(np.isfinite(block)):
+            row = int(np.argmax(~np.all(np.isfinite(block.reshape(block.shape[0], -1)), axis=1)))
+            t = float(times[row])
+            raise DivergenceError(
+                f"diverged at t = {t:.6g} s: non-finite value of {name}", t=t, reason=f"non-finite {name}"
+            )
+
+
+def wall_check(started: float, timeout: float | None, t: float) -> None:
+    """Raise :class:`SimulationError` when the wall-time limit is exceeded.
+
+    Parameters
+    ----------
+    started : float
+        ``time.perf_counter()`` at the start.
+    timeout : float or None
+        Limit [s].
+    t : float
+        Simulated time reached [s], for the message.
+    """
+    if timeout is not None and time.perf_counter() - started > timeout:
+        raise SimulationError(
+            f"the run exceeded its wall-time limit of {timeout:g} s at t = {t:.6g} s (--timeout)"
+        )

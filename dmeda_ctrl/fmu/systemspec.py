@@ -1,0 +1,43 @@
+"""The parsed form of a system file: :class:`SystemSpec` (from TOML or SSP, before any FMU is opened).
+
+:func:`dmeda_ctrl.fmu.systemfile.read_system_file` and :func:`dmeda_ctrl.fmu.ssp.read_ssp`
+write it; :func:`dmeda_ctrl.fmu.systemfile.build_system` turns it into a
+:class:`~dmeda_ctrl.fmu.system.System`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = ["SystemSpec"]
+
+
+@dataclass
+class SystemSpec:
+    """A parsed system description (TOML or SSP).
+
+    Attributes
+    ----------
+    source : Path
+        The file it came from.
+    fmus : dict
+        Instance -> ``{"path": Path, "interface": str}``.
+    blocks : dict
+        Instance -> native block description (``kind`` and its options).
+    connections : list of (str, str)
+    parameters, start, simulation : dict
+    cleanup : list of callables
+        Run when the system is closed (temporary extraction of an ``.ssp``).
+    """
+
+    source: Path
+    fmus: dict[str, dict[str, Any]] = field(default_factory=dict)
+    blocks: dict[str, dict[str, Any]] = field(default_factory=dict)
+    connections: list[tuple[str, str]] = field(default_factory=list)
+    parameters: dict[str, Any] = field(default_factory=dict)
+    start: dict[str, Any] = field(default_factory=dict)
+    simulation: dict[str, Any] = field(default_factory=dict)
+    cleanup: list[Callable[[], None]] = field(default_factory=list)
