@@ -12,11 +12,24 @@ Importing the package (i) in a source checkout maps the top-level ``models/``,
 ``planners/`` and ``analysis/`` folders to ``dmeda_ctrl.models`` … as the build does
 (:mod:`dmeda_ctrl._checkout`), and (ii) points numba's on-disk cache at the toolbox's user
 cache folder unless ``NUMBA_CACHE_DIR`` is set (:func:`dmeda_ctrl.cache.configure_numba`).
+
+The entry points a user calls are importable from here, ``import dmeda_ctrl as dc``::
+
+    dc.LagrangianSystem, dc.design_eso, dc.adrc_controller   # models of any system
+    dc.closed_loop, dc.simulate                              # the robot's closed loop
+    dc.load_map, dc.planner, dc.minimize                     # planning and optimisation
+    dc.linearise, dc.stability_margins, dc.loop_analysis     # analysis
+    dc.export_model, dc.System, dc.cosimulate                # FMUs and co-simulation
+
+They are imported on first use (so ``import dmeda_ctrl`` and ``dmeda --help`` load neither
+CasADi nor python-control); the configuration classes and the exceptions are imported
+eagerly.  Each name is documented in the module that defines it.
 """
 
 from pathlib import Path as _Path
 
 from . import _checkout
+from ._lazy import lazy_exports
 from ._version import __version__
 from .cache import configure_numba as _configure_numba
 from .config import (
@@ -44,6 +57,53 @@ from .errors import (
 _checkout.install(__name__, _Path(__file__).parent)
 _configure_numba()
 
+#: Entry points, imported on first use: name -> module (relative to this package).
+_ENTRY_POINTS = {
+    # models of any system, and the robot's closed loop
+    "LagrangianSystem": "models.lagrange",
+    "MechanicalModel": "models.mechanics",
+    "design_eso": "models.eso",
+    "adrc_controller": "models.adrc",
+    "ADRCLoop": "models.adrc",
+    "plant_model": "models.plant",
+    "closed_loop": "models.closed_loop",
+    "ClosedLoop": "models.closed_loop",
+    "ClosedLoopOptions": "models.closed_loop",
+    "line_reference": "models.reference",
+    "circle_reference": "models.reference",
+    "load_reference": "models.reference",
+    "simulate": "models.simulate",
+    "simulate_batch": "models.batch",
+    "SimulationResult": "models.results",
+    "ReferenceTable": "reference_table",
+    # planning and optimisation
+    "load_map": "planners.mapio",
+    "PlanningProblem": "planners.base",
+    "planner": "planners.base",
+    "trajectory_from_path": "planners.trajectory",
+    "minimize": "optim.base",
+    # analysis
+    "linearise": "analysis.linearisation",
+    "stability": "analysis.stability",
+    "stability_margins": "analysis.stability",
+    "loop_analysis": "analysis.loops",
+    "analyse_observer": "analysis.observer",
+    "robustness_study": "analysis.robustness",
+    "write_report": "analysis.report",
+    # FMUs and co-simulation
+    "export_model": "fmu.export",
+    "export_plant_fmu": "fmu.export",
+    "export_closed_loop_fmu": "fmu.export",
+    "simulate_with_fmpy": "fmu.simulate",
+    "System": "fmu.system",
+    "SystemOptions": "fmu.system",
+    "FMUBlock": "fmu.blocks",
+    "NativeBlock": "fmu.native",
+    "cosimulate": "fmu.master",
+    "load_system": "fmu.systemfile",
+}
+_lazy_names, __getattr__, __dir__ = lazy_exports(__name__, _ENTRY_POINTS)
+
 __all__ = [
     "__version__",
     "Config",
@@ -64,3 +124,4 @@ __all__ = [
     "FMUError",
     "BenchmarkError",
 ]
+__all__ += _lazy_names

@@ -153,6 +153,9 @@ def test_tests_by_module_and_the_top_level_api(metrics, tmp_path):
     assert metrics.top_level_api(tree) == ["__version__", "E", "A", "B"]
     (tree / "dmeda_ctrl" / "__init__.py").write_text('__all__ = ["x", "y"]\n')
     assert metrics.top_level_api(tree) == ["x", "y"]
+    init = 'from ._lazy import lazy_exports\n_n, g, d = lazy_exports(__name__, {"B": "b", "A": "a"})\n'
+    (tree / "dmeda_ctrl" / "__init__.py").write_text(init + '__all__ = ["x"]\n__all__ += _n\n')
+    assert metrics.top_level_api(tree) == ["x", "A", "B"]
 
 
 def test_the_library_has_no_import_cycles(metrics):

@@ -61,3 +61,32 @@ def test_moved_names_warn_and_resolve_to_the_new_module():
         assert getattr_("JSONDecoder") is json.decoder.JSONDecoder
     with pytest.raises(AttributeError, match="module 'old.place' has no attribute 'JSONEncoder'"):
         getattr_("JSONEncoder")
+
+
+#: The entry points issue 27 asks ``import dmeda_ctrl as dc`` to offer (at least).
+ENTRY_POINTS = ("LagrangianSystem", "design_eso", "adrc_controller", "linearise", "simulate", "export_model")
+
+
+def test_the_top_level_offers_the_entry_points_lazily():
+    """``dc.<name>`` is the defining module's object; at most 60 names; importing
+    ``dmeda_ctrl`` (what ``dmeda --help`` does first) loads none of CasADi, python-control,
+    matplotlib, numba or FMPy."""
+    import dmeda_ctrl as dc
+
+    assert len(dc.__all__) <= 60 and len(set(dc.__all__)) == len(dc.__all__)
+    assert set(ENTRY_POINTS) | {"System"} <= set(dc.__all__) and set(dc.__all__) <= set(dir(dc))
+    from dmeda_ctrl.analysis.linearisation import linearise
+    from dmeda_ctrl.fmu.system import System
+    from dmeda_ctrl.models.simulate import simulate
+
+    assert dc.linearise is linearise and dc.System is System and dc.simulate is simulate
+    for name in dc.__all__:
+        assert getattr(dc, name) is not None, name
+    with pytest.raises(AttributeError, match="module 'dmeda_ctrl' has no attribute 'nope'"):
+        dc.nope  # noqa: B018
+    code = (
+        "import sys, dmeda_ctrl; dir(dmeda_ctrl);"
+        "print(sorted(m for m in ('casadi', 'control', 'matplotlib', 'numba', 'fmpy') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

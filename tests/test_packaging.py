@@ -400,3 +400,30 @@ def test_ci_scripts_name_only_existing_test_files() -> None:
             continue
         for name in re.findall(r"\btests/[\w/]+\.py\b", script.read_text(encoding="utf-8")):
             assert (SOURCE / name).is_file(), f"{script.name} names {name}, which does not exist"
+
+
+def _core_layer(project: dict) -> list[str]:
+    contract = next(
+        c for c in project["tool"]["importlinter"]["contracts"] if c.get("containers") == ["dmeda_ctrl"]
+    )
+    return [name.strip() for name in contract["layers"][-1].split(":")]
+
+
+@needs_source
+def test_the_core_layer_lists_every_core_module_and_the_readme_names_the_same(project: dict) -> None:
+    """One list of the core (pyproject's layer contract): every module of ``dmeda_ctrl/`` that is
+    in no other layer, no more; the README's architecture diagram names exactly these."""
+    root = _require_source()
+    core = _core_layer(project)
+    upper = {
+        name.strip()
+        for layer in project["tool"]["importlinter"]["contracts"][0]["layers"][:-1]
+        for name in re.split(r"[|:]", layer)
+    }
+    on_disk = {p.stem for p in (root / "dmeda_ctrl").glob("*.py") if p.stem != "__init__"}
+    on_disk |= {p.name for p in (root / "dmeda_ctrl").iterdir() if (p / "__init__.py").is_file()}
+    assert len(core) == len(set(core))
+    assert set(core) == on_disk - upper
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    diagram = readme.split("\ncore      ", 1)[1].split("```", 1)[0]
+    assert sorted(re.findall(r"[A-Za-z_]+", diagram)) == sorted(core)
