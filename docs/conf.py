@@ -34,7 +34,7 @@ version = ".".join(release.split(".")[:2])
 
 extensions = ["sphinx.ext.autodoc", "sphinx.ext.mathjax", "numpydoc", "myst_parser"]
 source_suffix = {".rst": "restructuredtext"}  # Markdown only through explicit includes
-exclude_patterns = ["_build", "_generated"]
+exclude_patterns = ["_build"]
 html_theme = "alabaster"
 html_title = f"dmeda_ctrl {release}"
 html_show_sourcelink = False
@@ -241,27 +241,6 @@ def setup(app: Any) -> None:
     app.connect("autodoc-process-docstring", process_docstring, priority=600)
 
 
-def readme_sections() -> None:
-    """``_generated/readme-<slug>.md``: sections of the README shown in these pages.
-
-    A section is its ``## Title`` line's body up to the next ``## `` heading; a section the
-    README does not have yields a file with one sentence saying so.
-    """
-    folder = DOCS / "_generated"
-    folder.mkdir(exist_ok=True)
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
-    for title, slug in README_SECTIONS.items():
-        body = ""
-        marker = f"\n## {title}\n"
-        if marker in text:
-            body = text.split(marker, 1)[1].split("\n## ", 1)[0].strip() + "\n"
-        _write(folder / f"readme-{slug}.md", body or f'*(The README has no section "{title}".)*\n')
-
-
-#: README sections included in the documentation (title -> file slug).
-README_SECTIONS = {"Bring your own model": "byom"}
-
 generate_api()
 generate_examples()
 bench_figures()
-readme_sections()

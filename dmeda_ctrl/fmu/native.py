@@ -1,4 +1,4 @@
-"""Native blocks of a co-simulation system: CasADi blocks, time signals, the toolbox's controller.
+"""Native blocks of a co-simulation system: CasADi blocks and time signals.
 
 - :class:`NativeBlock`: ``f(x, u, t, p) -> (y, ẋ)``; over a communication step its inputs
   are held and its states advance by one RK4 (or forward-Euler) step, built symbolically
@@ -6,6 +6,7 @@
   step costs one CasADi call. Direct feedthrough comes from CasADi's Jacobian sparsity.
 - :class:`SignalBlock`: outputs that are functions of time only, tabulated once over the
   time grid before the first step.
+
 The toolbox's own controller as a native block is the robot's:
 :func:`dmeda_ctrl.fmu.master.controller_block`.
 """
