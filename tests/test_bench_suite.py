@@ -67,6 +67,9 @@ def test_quick_all_writes_every_table_figure_and_the_html(quick_all):
     t2 = (out / "tables" / "table2_control.csv").read_text()
     assert "0.5 ± 0.012" in t2 and "25.3 ± 0.61*" in t2
     assert "3.15e-54" in (out / "tables" / "table1.csv").read_text()
+    # a quick budget reproduces nothing and refutes nothing of Table 1
+    schwefel = next(line for line in summary.splitlines() if line.startswith("- Schwefel 1.2: DE-MMACO best"))
+    assert schwefel.endswith("vs the paper's 3.15e-54 — quick budget, not comparable.")
 
 
 def test_quick_table2_content(quick_all):

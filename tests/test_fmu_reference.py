@@ -201,3 +201,17 @@ def test_roberts_stiff_with_cvode_and_a_wall_time_limit():
     assert np.max(np.abs(total - 1.0)) < 1e-8  # the reactions conserve mass: an independent check
     with pytest.raises(SimulationError, match="wall-time limit of 1 s"):
         _run(path, 1e5, 1e3, solver="rk4", me_step=1e-4, timeout=1.0)
+
+
+def test_the_skip_names_what_building_the_reference_fmus_lacks(monkeypatch, tmp_path):
+    """A fresh clone without the sources: the skip reason names the sources, their variable and
+    nothing that is present; without gcc as well, it names both."""
+    monkeypatch.setattr(cache, "REFERENCE_SOURCES", tmp_path / "absent")
+    missing = cache.missing_for_reference_fmus()
+    assert len(missing) == 1 and str(tmp_path / "absent") in missing[0]
+    assert "DMEDA_REFERENCE_FMUS" in missing[0] and "cmake" not in missing[0]
+    real_which = cache.shutil.which
+    monkeypatch.setattr(
+        cache.shutil, "which", lambda name, **kw: None if name == "gcc" else real_which(name, **kw)
+    )
+    assert [m.split(" ")[0] for m in cache.missing_for_reference_fmus()][1:] == ["gcc"]

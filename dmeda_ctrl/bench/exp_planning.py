@@ -104,11 +104,16 @@ def table1(ctx: BenchContext) -> ExperimentResult:
         res.notes.append(f"{f}: ranking by mean {' < '.join(rank)}.")
     sch = data["results"].get("schwefel12", {}).get("de-mmaco")
     if sch is not None:
-        res.notes.append(
-            f"Schwefel 1.2: DE-MMACO best {fmt(sch['best'])} vs the paper's 3.15e-54"
-            + (" — not reproduced." if sch["best"] > 1e-40 else ".")
-        )
+        verdict = _verdict(ctx, sch["best"] <= 1e-40, "", " — not reproduced")
+        res.notes.append(f"Schwefel 1.2: DE-MMACO best {fmt(sch['best'])} vs the paper's 3.15e-54{verdict}.")
     return res
+
+
+def _verdict(ctx: BenchContext, reproduced: bool, yes: str, no: str) -> str:
+    """*yes* or *no* for a claim of the paper; under ``--quick`` neither: the budget is a toy."""
+    if ctx.quick:
+        return " — quick budget, not comparable"
+    return yes if reproduced else no
 
 
 def fig7(ctx: BenchContext) -> ExperimentResult:
@@ -170,9 +175,9 @@ def fig7(ctx: BenchContext) -> ExperimentResult:
     for a, paper in pv.FIG7["bent_cigar"]["at_iteration_50"].items():
         if a in bc:
             ours = bc[a]["at_iteration_50"]
-            verdict = "reproduced" if ours <= 10 * paper else "NOT reproduced"
+            verdict = _verdict(ctx, ours <= 10 * paper, " — reproduced", " — NOT reproduced")
             res.notes.append(
-                f"Bent Cigar, {a} at iteration 50: ours {fmt(ours)} vs paper {paper:g} — {verdict}."
+                f"Bent Cigar, {a} at iteration 50: ours {fmt(ours)} vs paper {paper:g}{verdict}."
             )
     de = bc.get("de-mmaco")
     if de is not None:
