@@ -333,7 +333,8 @@ def declared_files(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, 
 
 
 # --------------------------------------------------------------------------- parser
-def _common_options() -> ArgumentParser:
+def _common_options(config: bool = True) -> ArgumentParser:
+    """``-v``, ``-q`` and (for commands that read a configuration) ``--config``."""
     common = ArgumentParser(add_help=False)
     common.add_argument(
         "-v",
@@ -349,13 +350,14 @@ def _common_options() -> ArgumentParser:
         default=argparse.SUPPRESS,
         help="no progress or information on stderr (errors are still reported)",
     )
-    add_input_file(
-        common,
-        "--config",
-        metavar="FILE",
-        default=argparse.SUPPRESS,
-        help="TOML configuration file (sections robot, kinematic, dynamic, eso)",
-    )
+    if config:
+        add_input_file(
+            common,
+            "--config",
+            metavar="FILE",
+            default=argparse.SUPPRESS,
+            help="TOML configuration file (sections robot, kinematic, dynamic, eso)",
+        )
     return common
 
 

@@ -88,6 +88,9 @@ def test_cosim_with_name_mapping(cli):
         (["fmu", "simulate", "PLANT", "--set", "speed=1"], "no variable named 'speed'"),
         (["fmu", "simulate", "PLANT", "--step", "-1"], "step must be a positive"),
         (["fmu", "export", "--kind", "gizmo", "--out", "x.fmu"], "invalid choice"),
+        # validate and simulate read no configuration, so they do not offer --config
+        (["fmu", "validate", "PLANT", "--config", "c.toml"], "unrecognized arguments: --config"),
+        (["fmu", "simulate", "PLANT", "--config", "c.toml"], "unrecognized arguments: --config"),
     ],
 )
 def test_bad_input_is_one_line_exit_2(cli, tmp_path, argv, message):
@@ -98,6 +101,14 @@ def test_bad_input_is_one_line_exit_2(cli, tmp_path, argv, message):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0]
     assert proc.stdout == ""
+
+
+def test_export_help_describes_the_action_and_out(cli):
+    proc = cli("fmu", "export", "--help")
+    assert proc.returncode == 0
+    text = " ".join(proc.stdout.split())
+    assert "Export the robot's plant, its closed loop" in text
+    assert "--out FILE.fmu the FMU file to write" in text
 
 
 def test_validate_reports_problems_with_exit_1(cli, tmp_path):

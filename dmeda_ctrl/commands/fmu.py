@@ -53,7 +53,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="fmu_command", metavar="ACTION", parser_class=ArgumentParser)
     sub.required = True
 
-    p = sub.add_parser("export", parents=[common], help="write a validated FMU (atomically)")
+    p = sub.add_parser(
+        "export",
+        parents=[common],
+        help="write a validated FMU (atomically)",
+        description="Export the robot's plant, its closed loop (with the planned reference) or its "
+        "controller — or your own model (--model) — as an FMI 3.0 or 2.0 FMU, Model Exchange or "
+        "Co-Simulation, checked with FMPy's validation before it is written.",
+    )
     p.add_argument(
         "--kind",
         choices=("plant", "closed-loop", "controller", "model"),
@@ -85,7 +92,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="plant disturbance inside the closed-loop FMU",
     )
     p.add_argument("--fixed-step", type=float, default=1e-3, help="internal RK4 step of CS FMUs [s]")
-    p.add_argument("--out", required=True, metavar="FILE.fmu")
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="FILE.fmu",
+        help="the FMU file to write (written atomically: complete or not at all)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
     _simulation_arguments(sub, common)
@@ -93,11 +105,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _simulation_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
     """Arguments of ``validate``, ``simulate`` and ``cosim``."""
-    p = sub.add_parser("validate", parents=[common], help="check an FMU (CRCs, limits, fmpy.validation)")
+    plain = _common_options(config=False)  # validate and simulate read no configuration
+    p = sub.add_parser("validate", parents=[plain], help="check an FMU (CRCs, limits, fmpy.validation)")
     p.add_argument("fmu", metavar="FILE.fmu")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
-    p = sub.add_parser("simulate", parents=[common], help="simulate any FMU with FMPy")
+    p = sub.add_parser("simulate", parents=[plain], help="simulate any FMU with FMPy")
     p.add_argument("fmu", metavar="FILE.fmu")
     p.add_argument("--interface", type=str.upper, choices=("AUTO", "ME", "CS"), default="AUTO")
     p.add_argument("--duration", type=float, default=None, help="stop time minus start time [s]")
