@@ -2,7 +2,7 @@
 
 - :class:`FMUBlock`: one FMU instance (FMI 2.0 / 3.0, ME or CS, scalar and array variables).
 - :class:`~dmeda_ctrl.fmu.native.NativeBlock` (:mod:`.native`): a CasADi block ``f(x, u, t, p) -> (y, ẋ)`` — e.g. the toolbox's
-  DME-DA controller cut out of a closed loop (:func:`~.native.controller_block`). Over a
+  DME-DA controller cut out of a closed loop (:func:`~dmeda_ctrl.fmu.master.controller_block`). Over a
   communication step its inputs are held and its states advance by one step of its
   ``discretization``: RK4 (the toolbox's one RK4) by default, forward Euler for the DME-DA
   controller block (the sampled-data controller a digital implementation runs); either is

@@ -13,7 +13,7 @@ Coupling
     outputs, evaluates the controller, holds the torques over [t_k, t_k + h] and advances
     the plant — by ``doStep`` (CS) or by the master's ME solver (RK4 sub-steps or CVODE,
     events handled). The controller states (ESO) advance by forward Euler with the same h
-    (the sampled-data controller; see :func:`~.native.controller_block`). Difference to the
+    (the sampled-data controller; see :func:`controller_block`). Difference to the
     continuous closed loop: O(h).
 ``"stage"`` (Model Exchange only)
     Monolithic RK4 over (FMU states, controller states) with the controller evaluated at
