@@ -25,9 +25,20 @@ __all__ = ["RunPlan", "SystemParts", "feedthrough_order", "pull_send"]
 class SystemParts(Protocol):
     """What a run plan reads of a system (:class:`~dmeda_ctrl.fmu.system.System` has it)."""
 
-    blocks: Mapping[str, Block]
-    connections: Sequence[Any]
-    options: Any
+    @property
+    def blocks(self) -> Mapping[str, Block]:
+        """Instance name -> block."""
+        ...
+
+    @property
+    def connections(self) -> Sequence[Any]:
+        """The connections (``source``/``target`` as ``"instance.variable"``)."""
+        ...
+
+    @property
+    def options(self) -> Any:
+        """The run options (:class:`~dmeda_ctrl.fmu.system.SystemOptions`)."""
+        ...
 
 
 def feedthrough_order(blocks: Sequence[Block], connections: Sequence[Any]) -> tuple[list[Block], int]:
