@@ -41,7 +41,13 @@ class LoopRecipe(Protocol):
     """
 
     def build(self) -> ClosedLoop:
-        """The closed loop (built once per process and recipe)."""
+        """The closed loop of this recipe.
+
+        Returns
+        -------
+        ClosedLoop
+            Built once per process and recipe (a worker rebuilds it from the pickled recipe).
+        """
         ...
 
 
