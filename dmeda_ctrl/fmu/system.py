@@ -32,8 +32,9 @@ zero-order hold.
 
 Outputs are recorded at every communication point (CSV columns ``time,<instance>.<output>``).
 A run whose values become non-finite raises :class:`~dmeda_ctrl.errors.DivergenceError`
-(:func:`~dmeda_ctrl.fmu.results.check_finite`); a terminate request or a discarded step of an FMU ends the run
-early with what was computed so far (:attr:`SystemResult.stopped`).
+(:func:`~dmeda_ctrl.fmu.results.check_finite`); a terminate request or a discarded step of
+an FMU ends the run early with what was computed so far (:attr:`SystemResult.stopped`).
+The run itself is :mod:`.runner` (the loop) on a :mod:`.plan` (prepared once).
 """
 
 from __future__ import annotations
