@@ -47,9 +47,8 @@ from dmeda_ctrl.fmu.blocks import FMUBlock
 from dmeda_ctrl.fmu.export import export_model
 from dmeda_ctrl.fmu.native import NativeBlock
 from dmeda_ctrl.io import atomic_write_bytes, atomic_write_text, dumps_json
-from dmeda_ctrl.layout import layout
 from dmeda_ctrl.models.adrc import ADRCLoop, adrc_controller
-from dmeda_ctrl.models.lagrange import LagrangianSystem
+from dmeda_ctrl.models.builtin import CARTPOLE_PARAMETERS, cartpole_system
 
 __all__ = [
     "main",
@@ -59,45 +58,6 @@ __all__ = [
     "plant_polynomials",
     "adrc_polynomial",
 ]
-
-#: Cart-pole parameters (names, units, defaults).
-CARTPOLE_PARAMETERS = layout(
-    "p",
-    [
-        ("M", "kg", "cart mass", 1.0),
-        ("m", "kg", "pendulum mass (a point mass at the rod's end)", 0.25),
-        ("l", "m", "pendulum length", 0.5),
-        ("g", "m/s2", "gravitational acceleration", 9.81),
-        ("b_x", "N.s/m", "viscous friction of the cart", 0.5),
-        ("b_theta", "N.m.s/rad", "viscous friction of the pivot", 0.05),
-    ],
-)
-
-
-def cartpole_system() -> LagrangianSystem:
-    """The cart-pole as a :class:`~dmeda_ctrl.models.lagrange.LagrangianSystem`.
-
-    Returns
-    -------
-    LagrangianSystem
-        States ``x, theta, dx, dtheta``, input ``F``, parameters :data:`CARTPOLE_PARAMETERS`.
-    """
-    x, th, dx, dth, force = (ca.SX.sym(n) for n in ("x", "theta", "dx", "dtheta", "F"))
-    M, m, l, g, bx, bt = (ca.SX.sym(n) for n in CARTPOLE_PARAMETERS.names)
-    bob = ca.vertcat(x + l * ca.sin(th), -l * ca.cos(th))
-    q, dq = ca.vertcat(x, th), ca.vertcat(dx, dth)
-    bob_vel = ca.jtimes(bob, q, dq)
-    return LagrangianSystem(
-        q,
-        dq,
-        kinetic=0.5 * M * dx**2 + 0.5 * m * ca.dot(bob_vel, bob_vel),
-        potential=m * g * bob[1],
-        dissipation=0.5 * bx * dx**2 + 0.5 * bt * dth**2,
-        inputs=force,
-        input_map=ca.vertcat(1, 0),
-        parameters=CARTPOLE_PARAMETERS,
-        units={"x": "m", "theta": "rad", "dx": "m/s", "dtheta": "rad/s", "F": "N"},
-    )
 
 
 def plant_polynomials(p: Any) -> tuple[np.ndarray, np.ndarray]:

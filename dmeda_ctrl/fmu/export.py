@@ -13,22 +13,14 @@ The plant, closed-loop and controller exporters are users of the same path as
 
 from __future__ import annotations
 
-import difflib
-import inspect
 import os
-import re
-import sys
-import types
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
-
-import casadi as ca
 
 from dmeda_ctrl.config import Config, RobotParameters, default_config
 from dmeda_ctrl.errors import FMUInputError
-from dmeda_ctrl.io import read_text_file
 from dmeda_ctrl.models.closed_loop import ClosedLoop, closed_loop
+from dmeda_ctrl.models.model_file import MODEL_KEYS, identifier_from, load_model_arguments
 
 from .build import DEFAULT_FIXED_STEP, ExportResult, export_spec
 from .ode import NamedSignals, model_spec
@@ -43,27 +35,6 @@ __all__ = [
     "load_model",
     "MODEL_KEYS",
 ]
-
-#: Keys a model file's function may return in a dict (the keyword arguments of export_model).
-MODEL_KEYS = (
-    "ode",
-    "states",
-    "inputs",
-    "parameters",
-    "outputs",
-    "start",
-    "units",
-    "step",
-    "identifier",
-    "description",
-    "start_time",
-    "stop_time",
-)
-
-
-def _identifier_from(path: str | os.PathLike[str]) -> str:
-    stem = re.sub(r"\W", "_", Path(path).stem, flags=re.ASCII) or "model"
-    return stem if not stem[0].isdigit() else f"m_{stem}"
 
 
 def export_model(
@@ -126,7 +97,7 @@ def export_model(
         outputs=outputs,
         start=start,
         units=units,
-        identifier=identifier or _identifier_from(path),
+        identifier=identifier or identifier_from(path),
         description=description,
         start_time=start_time,
         stop_time=stop_time,
@@ -284,58 +255,11 @@ def export_controller_fmu(
     return export_spec(spec, path, fmi=fmi, interface=interface, kind="controller", fixed_step=fixed_step)
 
 
-def _model_kwargs(value: Any, where: str) -> dict[str, Any]:
-    """export_model keyword arguments from what a model file's function returned."""
-    if isinstance(value, Mapping):
-        for key in value:
-            if key not in MODEL_KEYS:
-                close = difflib.get_close_matches(str(key), MODEL_KEYS, n=1)
-                hint = f"; did you mean {close[0]!r}?" if close else f"; valid: {', '.join(MODEL_KEYS)}"
-                raise FMUInputError(f"{where} returned an unknown key {key!r}{hint}")
-        if "ode" not in value:
-            raise FMUInputError(f"{where} returned a dict without 'ode'")
-        return dict(value)
-    if isinstance(value, (tuple, list)):
-        if not 4 <= len(value) <= 5:
-            raise FMUInputError(
-                f"{where} must return (ode, states, inputs, parameters[, outputs]), got {len(value)} items"
-            )
-        return dict(zip(("ode", "states", "inputs", "parameters", "outputs"), value))
-    if isinstance(value, ca.Function) or callable(getattr(value, "ode", None)):
-        return {"ode": value}
-    raise FMUInputError(
-        f"{where} must return a model with ode() and layouts, an ode Function, a dict of "
-        f"export_model arguments or (ode, states, inputs, parameters[, outputs]); got {type(value).__name__}"
-    )
-
-
-def _run_model_file(module: types.ModuleType, source: str, path: Path, func: str) -> Any:
-    try:
-        exec(compile(source, str(path), "exec"), module.__dict__)
-    except Exception as exc:
-        raise FMUInputError(
-            f"--model {path.name}: running the file failed: {type(exc).__name__}: {exc}"
-        ) from exc
-    fn = getattr(module, func, None)
-    if not callable(fn):
-        names = [
-            n for n, v in vars(module).items() if inspect.isfunction(v) and v.__module__ == module.__name__
-        ]
-        close = difflib.get_close_matches(func, names, n=1)
-        hint = (
-            f"; did you mean {close[0]!r}?"
-            if close
-            else (f"; functions: {', '.join(names)}" if names else "")
-        )
-        raise FMUInputError(f"--model {path.name}: no function {func!r}{hint}")
-    try:
-        return fn()
-    except Exception as exc:
-        raise FMUInputError(f"--model {path.name}:{func}() failed: {type(exc).__name__}: {exc}") from exc
-
-
 def load_model(reference: str) -> dict[str, Any]:
     """Run ``FILE.py:FUNC`` and turn its result into :func:`export_model` arguments.
+
+    The loader is :func:`dmeda_ctrl.models.model_file.load_model_arguments` (shared with
+    every ``--model`` option); here its errors are :class:`~dmeda_ctrl.errors.FMUInputError`.
 
     Parameters
     ----------
@@ -352,24 +276,7 @@ def load_model(reference: str) -> dict[str, Any]:
     Raises
     ------
     FMUInputError
-        Malformed reference, unreadable file, missing function, or the file/function failed.
+        Malformed reference, unreadable file, missing function, or the file/function failed
+        (raised or called ``sys.exit``).
     """
-    path_text, sep, func = str(reference).rpartition(":")
-    if not sep or not path_text or not func.isidentifier():
-        raise FMUInputError(f"--model must be FILE.py:FUNC, got {reference!r}")
-    path = Path(path_text)
-    if path.suffix != ".py":
-        raise FMUInputError(f"--model file must be a .py file, got {path.name!r}")
-    source = read_text_file(path, "--model file", error=FMUInputError)
-    module = types.ModuleType(f"dmeda_user_model_{_identifier_from(path)}")
-    module.__file__ = str(path)
-    previous = sys.modules.get(module.__name__)
-    sys.modules[module.__name__] = module  # while it runs (dataclasses, pickling look it up)
-    try:
-        value = _run_model_file(module, source, path, func)
-    finally:
-        if previous is None:
-            sys.modules.pop(module.__name__, None)
-        else:
-            sys.modules[module.__name__] = previous
-    return _model_kwargs(value, f"--model {path.name}:{func}()")
+    return load_model_arguments(reference, FMUInputError)

@@ -1,0 +1,156 @@
+"""The ``--model`` options every command shares, and their resolution into a closed loop.
+
+:func:`add_model_arguments` adds, in one call::
+
+    --model NAME|FILE.py:FUNC   robot (default), cartpole, or a user's model file
+    --set NAME=VALUE            a parameter of the model (repeatable)
+    --output NAME --control-input NAME --b0 X --controller-bandwidth W [--observer-bandwidth W]
+                                close a model with linear ADRC
+    --x0 NAME=VALUE --u0 NAME=VALUE [--trim]
+                                the operating point (plant states / inputs), trim the control
+
+and :func:`model_from_args` maps them (with the ``[controller]``, ``[parameters]``,
+``[x0]``, ``[u0]`` tables of a user model's ``--config FILE.toml``; the command line wins)
+onto :func:`dmeda_ctrl.models.entry.resolve_model`. For ``--model robot`` ``--config`` is
+the robot configuration (:func:`dmeda_ctrl.config.load_config`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from typing import Any
+
+from ..cli import finite_float, positive_float
+from ..errors import ModelError
+from ..models.entry import ModelLoop, model_names, resolve_model
+from ..models.user_model import ControllerSpec, ModelConfig, load_model_config
+from . import config_from_args
+
+__all__ = ["add_model_arguments", "model_from_args", "controller_from_args", "is_robot_args"]
+
+
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the shared model options to *parser* (one argument group).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        A command's parser (its ``--config`` option, if any, is read by :func:`model_from_args`).
+    """
+    g = parser.add_argument_group("model (your system)")
+    g.add_argument(
+        "--model",
+        default="robot",
+        metavar="NAME|FILE.py:FUNC",
+        help=f"the system: a built-in ({', '.join(model_names())}; default robot) or FILE.py:FUNC "
+        "returning a closed loop or a model",
+    )
+    g.add_argument(
+        "--set", action="append", default=[], metavar="NAME=VALUE", help="a model parameter (repeatable)"
+    )
+    g.add_argument("--output", metavar="NAME", help="ADRC: the controlled state of a model")
+    g.add_argument(
+        "--control-input", metavar="NAME", help="ADRC: the input it drives (default: the only one)"
+    )
+    g.add_argument("--b0", type=finite_float, help="ADRC: nominal input gain of the channel")
+    g.add_argument("--controller-bandwidth", type=positive_float, metavar="W", help="ADRC: w_c [rad/s]")
+    g.add_argument(
+        "--observer-bandwidth", type=positive_float, metavar="W", help="ADRC: w_o [rad/s] (default 5 w_c)"
+    )
+    g.add_argument(
+        "--x0", action="append", default=[], metavar="NAME=VALUE", help="operating point: a plant state"
+    )
+    g.add_argument(
+        "--u0", action="append", default=[], metavar="NAME=VALUE", help="operating point: a plant input"
+    )
+    g.add_argument(
+        "--trim", action="store_true", help="solve the constant control input that holds --x0 at rest"
+    )
+
+
+def _pairs(items: list[str] | None, what: str) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if not sep or not name or not math.isfinite(number):
+            raise ModelError(f"{what} must be NAME=VALUE with a finite number, got {item!r}")
+        out[name] = number
+    return out
+
+
+def controller_from_args(args: argparse.Namespace) -> ControllerSpec:
+    """The ADRC settings given on the command line (absent ones ``None``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Returns
+    -------
+    ControllerSpec
+    """
+    return ControllerSpec(
+        output=getattr(args, "output", None),
+        control_input=getattr(args, "control_input", None),
+        b0=getattr(args, "b0", None),
+        controller_bandwidth=getattr(args, "controller_bandwidth", None),
+        observer_bandwidth=getattr(args, "observer_bandwidth", None),
+    )
+
+
+def is_robot_args(args: argparse.Namespace) -> bool:
+    """True if the command runs on the paper's robot (``--model robot``, the default).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Returns
+    -------
+    bool
+    """
+    return getattr(args, "model", "robot") == "robot"
+
+
+def model_from_args(args: argparse.Namespace) -> ModelLoop:
+    """Resolve the shared model options (:func:`~dmeda_ctrl.models.entry.resolve_model`).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments of a parser set up by :func:`add_model_arguments`.
+
+    Returns
+    -------
+    ModelLoop
+
+    Raises
+    ------
+    ModelError
+        Bad options, a bad model file or configuration (exit status 2).
+    """
+    sets = _pairs(getattr(args, "set", None), "--set")
+    x0 = _pairs(getattr(args, "x0", None), "--x0")
+    u0 = _pairs(getattr(args, "u0", None), "--u0")
+    spec = controller_from_args(args)
+    trim = bool(getattr(args, "trim", False))
+    if is_robot_args(args):
+        return resolve_model(
+            "robot", controller=spec, parameters=sets, x0=x0, u0=u0, trim=trim, config=config_from_args(args)
+        )
+    path: Any = getattr(args, "config", None)
+    cfg = load_model_config(path) if path else ModelConfig()
+    return resolve_model(
+        args.model,
+        controller=cfg.controller.merged(spec),
+        parameters={**cfg.parameters, **sets},
+        x0={**cfg.x0, **x0},
+        u0={**cfg.u0, **u0},
+        trim=trim,
+    )

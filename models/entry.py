@@ -1,0 +1,303 @@
+"""One model entry point for every command: a built-in name or ``FILE.py:FUNC`` -> a closed loop.
+
+:func:`resolve_model` turns what ``--model`` names into a :class:`ModelLoop`: the closed
+loop and its operating point.
+
+* ``"robot"`` (the default) is the paper's robot: the :class:`ModelLoop` carries its
+  :class:`~dmeda_ctrl.config.Config` (``--set`` changes the robot parameters by name,
+  :data:`~dmeda_ctrl.config.ROBOT_PARAMETER_LAYOUT`) and the commands run their robot
+  pipelines on it.
+* Another built-in (:data:`~.builtin.BUILTIN_MODELS`) or ``FILE.py:FUNC`` whose function
+  returns
+
+  - a **closed loop** (an :class:`~.adrc.ADRCLoop` or any object with the same protocol:
+    ``f(x, u, p)``, ``cut(x, u_p, u, p) -> (xdot, u_c)``, ``outputs`` Functions and
+    ``states``/``inputs``/``parameters`` Layouts) — used as it is; or
+  - a **model** (:func:`~.model_file.model_arguments`) — closed by linear ADRC from a
+    :class:`~.user_model.ControllerSpec`.
+
+The operating point of an ADRC loop comes from the plant's: plant state ``x0`` and inputs
+``u0`` (layout defaults, overridden by name); the set-point is the output's value and the
+ESO starts on the true output with the disturbance estimate ``−b0·u_c0`` — the closed
+loop's equilibrium when the plant is at one. ``trim=True`` solves for the constant control
+input instead (Gauss-Newton on the disturbance estimate). A point that is not an
+equilibrium raises :class:`~dmeda_ctrl.errors.ModelError` naming the state that moves.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from dmeda_ctrl.config import Config, RobotParameters, default_config
+from dmeda_ctrl.errors import ModelError
+from dmeda_ctrl.layout import Layout
+
+from .adrc import adrc_controller
+from .builtin import BUILTIN_MODELS
+from .model_file import model_arguments, run_model_file
+from .operating_point import EQUILIBRIUM_TOL, operating_point
+from .user_model import ControllerSpec, NamedModel, named_model, set_parameters
+
+__all__ = [
+    "ModelLoop",
+    "resolve_model",
+    "model_names",
+    "LOOP_PROTOCOL",
+    "EQUILIBRIUM_TOL",
+    "is_loop",
+]
+
+#: Attributes a closed loop returned by a model file must have.
+LOOP_PROTOCOL = ("f", "cut", "outputs", "states", "inputs", "parameters")
+
+
+def model_names() -> tuple[str, ...]:
+    """Names accepted by ``--model NAME``.
+
+    Returns
+    -------
+    tuple of str
+    """
+    return ("robot", *BUILTIN_MODELS)
+
+
+@dataclass(frozen=True, eq=False)
+class ModelLoop:
+    """A resolved ``--model``: the closed loop and its operating point.
+
+    Attributes
+    ----------
+    name : str
+        ``"robot"``, a built-in name or ``"FILE.py:FUNC"``.
+    loop : object or None
+        The closed loop (:data:`LOOP_PROTOCOL`; an ADRCLoop when closed here); ``None`` for
+        the robot, whose pipelines build their own loops from :attr:`config`.
+    model : NamedModel or None
+        The open-loop plant when the loop was closed here.
+    controller : ControllerSpec or None
+        The settings it was closed with.
+    x0, u0, p0 : numpy.ndarray or None
+        Operating point of the closed loop (state, loop inputs, parameters); ``None`` for
+        the robot.
+    config : Config or None
+        The robot's configuration (robot only).
+    trimmed : bool
+        Whether the control input was solved for (``trim=True``).
+    residual : float
+        ``max |f(x0, u0, p0)|`` at the operating point.
+    """
+
+    name: str
+    loop: Any = None
+    model: NamedModel | None = None
+    controller: ControllerSpec | None = None
+    x0: np.ndarray | None = None
+    u0: np.ndarray | None = None
+    p0: np.ndarray | None = None
+    config: Config | None = None
+    trimmed: bool = False
+    residual: float = 0.0
+
+    @property
+    def is_robot(self) -> bool:
+        """True for the paper's robot."""
+        return self.name == "robot"
+
+    @property
+    def control_inputs(self) -> tuple[str, ...]:
+        """Names of the inputs the loop is cut at (one per entry of ``u_p``)."""
+        names = getattr(self.loop, "control_inputs", None)
+        if names is None:
+            single = getattr(self.loop, "control_input", None)
+            names = (single,) if single is not None else None
+        n = self.loop.cut.numel_in(1)
+        if names is None or len(names) != n:
+            return tuple(f"u_p{i}" for i in range(n)) if n > 1 else ("u_p",)
+        return tuple(str(s) for s in names)
+
+    def point(self) -> dict[str, np.ndarray]:
+        """The operating point ``{"x": x0, "u": u0, "p": p0}``.
+
+        Returns
+        -------
+        dict
+        """
+        if self.is_robot:
+            raise ModelError("the robot model has no single operating point; use its config")
+        return {"x": self.x0, "u": self.u0, "p": self.p0}
+
+
+def is_loop(value: Any) -> bool:
+    """True if *value* has every attribute of :data:`LOOP_PROTOCOL`.
+
+    Parameters
+    ----------
+    value : object
+
+    Returns
+    -------
+    bool
+    """
+    return all(hasattr(value, a) for a in LOOP_PROTOCOL)
+
+
+def _check_loop(value: Any, where: str) -> None:
+    for attr in ("f", "cut", "outputs"):
+        if not isinstance(getattr(value, attr), ca.Function):
+            raise ModelError(f"{where}: the loop's {attr!r} must be a casadi.Function")
+    for attr in ("states", "inputs", "parameters"):
+        if not isinstance(getattr(value, attr), Layout):
+            raise ModelError(f"{where}: the loop's {attr!r} must be a Layout")
+    f, cut = value.f, value.cut
+    if list(f.name_in()) != ["x", "u", "p"]:
+        raise ModelError(f"{where}: the loop's f must take (x, u, p), takes {list(f.name_in())}")
+    if cut.n_in() != 4 or cut.n_out() != 2:
+        raise ModelError(f"{where}: the loop's cut must be cut(x, u_p, u, p) -> (xdot, u_c)")
+    sizes = (value.states.size, value.inputs.size, value.parameters.size)
+    if (f.numel_in(0), f.numel_in(1), f.numel_in(2)) != sizes:
+        raise ModelError(f"{where}: the loop's layouts do not match the sizes of f's x, u, p {sizes}")
+
+
+def _robot(parameters: Mapping[str, Any], config: Config | None, where: str) -> ModelLoop:
+    cfg = config or default_config()
+    if parameters:
+        lay = set_parameters(cfg.robot.layout(), parameters, where)
+        cfg = dataclasses.replace(cfg, robot=RobotParameters.from_vector(lay.defaults))
+    return ModelLoop(name="robot", config=cfg)
+
+
+def _source(model: str) -> tuple[Any, str, ControllerSpec | None, Any]:
+    """(value, where, default controller factory or None, builtin or None)."""
+    if model in BUILTIN_MODELS:
+        b = BUILTIN_MODELS[model]
+        return b.build(), f"--model {model}", None, b
+    if ":" not in model:
+        import difflib
+
+        close = difflib.get_close_matches(model, model_names(), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ModelError(
+            f"--model {model!r} is neither a built-in ({', '.join(model_names())}) nor FILE.py:FUNC{hint}"
+        )
+    value, where = run_model_file(model, ModelError)
+    return value, where, None, None
+
+
+def _close(named: NamedModel, spec: ControllerSpec, where: str) -> Any:
+    missing = [
+        opt
+        for opt, v in (
+            ("--output", spec.output),
+            ("--b0", spec.b0),
+            ("--controller-bandwidth", spec.controller_bandwidth),
+        )
+        if v is None
+    ]
+    if missing:
+        raise ModelError(
+            f"{where} returned a model, not a closed loop: close it with ADRC by giving "
+            f"{', '.join(missing)} (or a [controller] table in --config)"
+        )
+    for name, lay, opt in (
+        (spec.output, named.states, "--output"),
+        (spec.control_input, named.inputs, "--control-input"),
+    ):
+        if name is not None and name not in lay.names:
+            import difflib
+
+            close = difflib.get_close_matches(name, lay.names, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else f"; valid: {', '.join(lay.names)}"
+            raise ModelError(f"{opt} {name!r}: the model has no {lay.title} {name!r}{hint}")
+    return adrc_controller(
+        named,
+        spec.output,
+        spec.b0,
+        spec.controller_bandwidth,
+        spec.observer_bandwidth,
+        control_input=spec.control_input,
+    )
+
+
+def resolve_model(
+    model: str = "robot",
+    *,
+    controller: ControllerSpec | None = None,
+    parameters: Mapping[str, Any] | None = None,
+    x0: Mapping[str, Any] | None = None,
+    u0: Mapping[str, Any] | None = None,
+    trim: bool = False,
+    config: Config | None = None,
+) -> ModelLoop:
+    """Resolve ``--model`` into a closed loop at its operating point.
+
+    Parameters
+    ----------
+    model : str
+        ``"robot"``, a built-in name (:func:`model_names`) or ``"FILE.py:FUNC"``.
+    controller : ControllerSpec, optional
+        ADRC settings for a model (given entries override a built-in's defaults); an error
+        for a function that returns a closed loop.
+    parameters : mapping, optional
+        Parameter values by name (``--set``).
+    x0, u0 : mapping, optional
+        Plant states / inputs of the operating point by name (a loop that is not an ADRC
+        loop: its own states / inputs).
+    trim : bool
+        Solve the control input that makes *x0* an equilibrium.
+    config : Config, optional
+        The robot's configuration (robot only).
+
+    Returns
+    -------
+    ModelLoop
+
+    Raises
+    ------
+    ModelError
+        Unknown name, a failing or wrong model file, unknown channels or parameters,
+        parameters without values, a point that is not an equilibrium (without *trim*) or
+        that no constant control input holds (with *trim*).
+    """
+    parameters = dict(parameters or {})
+    if model == "robot":
+        if controller is not None and controller.given:
+            raise ModelError(
+                "--output/--control-input/--b0/--controller-bandwidth are for a user model, not the robot"
+            )
+        if x0 or u0 or trim:
+            raise ModelError("--x0/--u0/--trim are for a user model; the robot's operating point is --v-ref")
+        return _robot(parameters, config, "--set")
+    value, where, _, builtin = _source(model)
+    if is_loop(value):
+        if controller is not None and controller.given:
+            raise ModelError(f"{where} returned a closed loop: --output/--b0/... apply to models only")
+        _check_loop(value, where)
+        loop, named, spec = value, None, None
+        lay = set_parameters(loop.parameters, parameters, "--set")
+        if dataclasses.is_dataclass(loop):
+            loop = dataclasses.replace(loop, parameters=lay)
+    else:
+        named = named_model(model_arguments(value, where), where).with_parameters(parameters)
+        named.require_defined(where)
+        spec = controller or ControllerSpec()
+        if builtin is not None:
+            spec = builtin.controller(dict(zip(named.parameters.names, named.p0))).merged(spec)
+        loop = _close(named, spec, where)
+    xv, uv, pv, residual = operating_point(loop, named, x0 or {}, u0 or {}, trim, where)
+    return ModelLoop(
+        name=model,
+        loop=loop,
+        model=named,
+        controller=spec,
+        x0=xv,
+        u0=uv,
+        p0=pv,
+        trimmed=bool(trim),
+        residual=residual,
+    )
