@@ -33,10 +33,11 @@ from dmeda_ctrl.errors import AnalysisError
 from .error_models import tracking_error_loop
 from .frequency import evaluate
 from .linearisation import linearise_function
-from .stability import StabilityResult, delay_margin, stability
+from .stability import StabilityResult, delay_margin, finite_gain_margin, gain_margin_json, stability
 
 __all__ = [
     "ChannelLoop",
+    "channel_loop",
     "LoopAnalysis",
     "loop_analysis",
     "analytic_velocity_loop",
@@ -164,7 +165,8 @@ class ChannelLoop:
     L, S, T : control.StateSpace
         Loop transfer function, sensitivity 1/(1+L), complementary sensitivity L/(1+L).
     gain_margin : float
-        Gain margin (factor; inf if the phase never crosses −180° above 1e-3 rad/s). A
+        Gain margin (factor; inf if the phase never crosses −180° above 1e-3 rad/s or the
+        margin exceeds :data:`~.stability.GAIN_MARGIN_INFINITE`; ``null`` in JSON). A
         value below 1 is a gain-*reduction* margin (conditionally stable loop: lowering
         the gain by that factor destabilises it).
     phase_margin_deg : float
@@ -216,7 +218,7 @@ class ChannelLoop:
         gm = self.gain_margin
         return {
             "channel": self.channel,
-            "gain_margin": gm,
+            "gain_margin": gain_margin_json(gm),
             "gain_margin_db": 20 * math.log10(gm) if np.isfinite(gm) and gm > 0 else None,
             "phase_margin_deg": self.phase_margin_deg,
             "stability_margin": self.stability_margin,
@@ -356,7 +358,25 @@ def rhp_pole_count(A: Any, axis_tol: float = 1e-6) -> int:
     return int(np.sum((ev.real > 0) & ~on_axis))
 
 
-def _channel_loop(name: str, A, B, C, i: int, omega: np.ndarray) -> ChannelLoop:
+def channel_loop(name: str, A: Any, B: Any, C: Any, i: int, omega: np.ndarray) -> ChannelLoop:
+    """Break channel *i* of the loop ``ẋ = A x + B u_p``, ``u_c = C x`` (the others closed).
+
+    Parameters
+    ----------
+    name : str
+        Name of the channel.
+    A, B, C : array_like
+        The loop cut at its inputs: the loop closes with ``u_p = u_c``.
+    i : int
+        The channel broken.
+    omega : ndarray
+        Frequency grid of the peaks [rad/s].
+
+    Returns
+    -------
+    ChannelLoop
+        ``L_i = −e_iᵀ C (sI − A − B P_i C)⁻¹ B e_i`` (minimal realisation) and its numbers.
+    """
     import control
 
     n = B.shape[1]
@@ -376,6 +396,8 @@ def _channel_loop(name: str, A, B, C, i: int, omega: np.ndarray) -> ChannelLoop:
     S = control.feedback(control.ss([], [], [], [[1.0]]), L)
     T = control.feedback(L, 1)
     gm, pm, _sm, wpc, wgc, _ = control.stability_margins(L, epsw=_EPSW)
+    if math.isinf(finite_gain_margin(gm)):
+        wpc = math.nan  # no genuine phase crossover
     ms, wms = peak_gain(S, omega)
     mt, wmt = peak_gain(T, omega)
     try:
@@ -387,7 +409,7 @@ def _channel_loop(name: str, A, B, C, i: int, omega: np.ndarray) -> ChannelLoop:
         L=L,
         S=S,
         T=T,
-        gain_margin=float(gm),
+        gain_margin=finite_gain_margin(gm),
         phase_margin_deg=float(pm),
         stability_margin=1.0 / ms,
         gain_crossover_rad_s=float(wgc),
@@ -461,7 +483,7 @@ def loop_analysis(
         B = B @ np.linalg.inv(M)
         C = M @ C
     omega = np.logspace(-3, 5, 3000) if omega is None else np.asarray(omega, dtype=float)
-    chans = tuple(_channel_loop(name, A, B, C, i, omega) for i, name in enumerate(_CHANNELS[coordinates]))
+    chans = tuple(channel_loop(name, A, B, C, i, omega) for i, name in enumerate(_CHANNELS[coordinates]))
     closed = stability(A + B @ C)
     names = tuple(loop.state_names[k] for k in keep)
     closed = StabilityResult(**{**closed.__dict__, "state_names": names})

@@ -503,7 +503,7 @@ def _loop_section(data: ReportData, config: Config, analysed: ESOGains, other: E
                 {
                     "loop": tag,
                     "channel": c.channel,
-                    "gm": _fmt(d["gain_margin"]),
+                    "gm": _fmt(c.gain_margin),
                     "gm_db": _fmt(d["gain_margin_db"], 3),
                     "pm": _fmt(d["phase_margin_deg"], 3),
                     "wgc": _fmt(d["gain_crossover_rad_s"]),
@@ -642,7 +642,7 @@ def _headline(data: ReportData, analysed: ESOGains) -> None:
             {
                 "name": ch,
                 "pm": _fmt(d["phase_margin_deg"], 3),
-                "gm": _fmt(d["gain_margin"]),
+                "gm": _fmt(math.inf if d["gain_margin"] is None else d["gain_margin"]),
                 "dm": _fmt(d["delay_margin_s"] * 1e3, 3),
                 "ms": _fmt(d["Ms"], 3),
                 "mt": _fmt(d["Mt"], 3),

@@ -38,12 +38,53 @@ __all__ = [
     "stability_margins",
     "delay_margin",
     "rhp_pole_count",
+    "finite_gain_margin",
+    "gain_margin_json",
+    "GAIN_MARGIN_INFINITE",
 ]
 
 #: Frequencies below this [rad/s] count as static gain in the margin computation: integral
 #: action makes L ~ K/s² at low frequency (phase → −180° as ω → 0), which would otherwise be
 #: reported as a spurious phase crossover at ω ≈ 0.
 MARGIN_EPSW = 1e-3
+
+#: Gain margins above this factor are infinite: ``|L(jω_pc)| <= 1e-12`` at a "phase
+#: crossover" is below the relative rounding of the frequency response (a loop whose phase
+#: only tends to −180°, such as a P-controlled mass-spring-damper, is reported by
+#: python-control with a spurious crossing and a margin of ~1e15).
+GAIN_MARGIN_INFINITE = 1e12
+
+
+def finite_gain_margin(gm: float) -> float:
+    """*gm*, or ``inf`` above :data:`GAIN_MARGIN_INFINITE` (no genuine phase crossover).
+
+    Parameters
+    ----------
+    gm : float
+        A gain margin (factor).
+
+    Returns
+    -------
+    float
+    """
+    gm = float(gm)
+    return math.inf if gm > GAIN_MARGIN_INFINITE else gm
+
+
+def gain_margin_json(gm: float) -> float | None:
+    """A gain margin for JSON: the number, or ``None`` (``null``) for infinity.
+
+    Parameters
+    ----------
+    gm : float
+        A gain margin (factor).
+
+    Returns
+    -------
+    float or None
+    """
+    gm = finite_gain_margin(gm)
+    return None if math.isinf(gm) else gm
 
 
 def state_matrix(model: Any) -> np.ndarray:
@@ -338,7 +379,8 @@ class MarginResult:
     Attributes
     ----------
     gain_margin : float
-        Factor (``inf`` if the phase never crosses −180° above ``epsw``).
+        Factor (``inf`` if the phase never crosses −180° above ``epsw``, or crosses where
+        the gain margin exceeds :data:`GAIN_MARGIN_INFINITE`; ``null`` in :meth:`to_dict`).
     phase_margin_deg : float
         Phase margin [deg] (``inf`` without a gain crossover).
     gain_crossover_rad_s, phase_crossover_rad_s : float
@@ -378,7 +420,7 @@ class MarginResult:
         return {
             "input": self.input,
             "output": self.output,
-            "gain_margin": gm,
+            "gain_margin": gain_margin_json(gm),
             "gain_margin_db": 20 * math.log10(gm) if np.isfinite(gm) and gm > 0 else None,
             "phase_margin_deg": self.phase_margin_deg,
             "gain_crossover_rad_s": self.gain_crossover_rad_s,
@@ -448,8 +490,10 @@ def stability_margins(
     closed = control.feedback(ss, 1)
     cl_poles = np.linalg.eigvals(closed.A) if closed.A.size else np.zeros(0)
     scale = max(1.0, float(np.abs(cl_poles).max(initial=0.0)))
+    if math.isinf(finite_gain_margin(gm)):
+        gm, wpc = math.inf, math.nan  # no genuine phase crossover
     return MarginResult(
-        gain_margin=float(gm),
+        gain_margin=gm,
         phase_margin_deg=float(pm),
         gain_crossover_rad_s=float(wgc),
         phase_crossover_rad_s=float(wpc),

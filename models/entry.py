@@ -51,6 +51,7 @@ __all__ = [
     "LOOP_PROTOCOL",
     "EQUILIBRIUM_TOL",
     "is_loop",
+    "with_observer_bandwidth",
 ]
 
 #: Attributes a closed loop returned by a model file must have.
@@ -301,3 +302,37 @@ def resolve_model(
         trimmed=bool(trim),
         residual=residual,
     )
+
+
+def with_observer_bandwidth(ml: ModelLoop, bandwidth: float) -> ModelLoop:
+    """*ml* re-closed with another observer bandwidth ω_o, at the same plant point.
+
+    Parameters
+    ----------
+    ml : ModelLoop
+        A loop closed here from a model (``ml.model`` and ``ml.controller`` set).
+    bandwidth : float
+        The new ω_o [rad/s].
+
+    Returns
+    -------
+    ModelLoop
+        Same plant state and control input ``u_c0``; the ESO of the new bandwidth.
+
+    Raises
+    ------
+    ModelError
+        *ml* is the robot or a loop returned by a model file (nothing to re-close).
+    """
+    if ml.model is None or ml.controller is None:
+        raise ModelError(f"{ml.name}: only a model closed by ADRC here can change its observer bandwidth")
+    spec = dataclasses.replace(ml.controller, observer_bandwidth=float(bandwidth))
+    loop = _close(ml.model, spec, f"--model {ml.name}")
+    plant = ml.loop.states.group("plant")
+    xp = dict(zip(plant.names, ml.x0[: plant.size]))
+    uc0 = 0.0 - float(ml.x0[-1]) / ml.loop.b0
+    others = dict(zip(ml.loop.inputs.names[1:], ml.u0[1:]))
+    x, u, p, residual = operating_point(
+        loop, ml.model, xp, {**others, ml.loop.control_input: uc0}, False, f"--model {ml.name}"
+    )
+    return dataclasses.replace(ml, loop=loop, controller=spec, x0=x, u0=u, p0=p, residual=residual)

@@ -137,7 +137,7 @@ def test_loop_analysis_json_form_carries_every_number(default_loops):
     for c in res.channels:
         dc = d["channels"][c.channel]
         for key, value in (
-            ("gain_margin", c.gain_margin),
+            ("gain_margin", None if math.isinf(c.gain_margin) else c.gain_margin),  # null: infinite
             ("phase_margin_deg", c.phase_margin_deg),
             ("Ms", c.Ms),
             ("Ms_frequency_rad_s", c.Ms_frequency),

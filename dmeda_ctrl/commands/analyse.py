@@ -7,6 +7,11 @@ Sub-commands::
     dmeda analyse kinematic --v-ref V [--omega-ref W] [--kx --ky --ktheta] [--json]
     dmeda analyse loop      [--v-ref V] [--eso paper|recommended|config | --eso-beta1 B1 --eso-beta2 B2
                             | --eso-bandwidth W] [--coordinates acceleration|torque] [--outer-loop] [--json]
+
+``loop`` and ``observer`` take the shared model options (:mod:`.model_options`):
+``--model robot`` (the default: the paper's robot; the options above are its options) or
+``--model cartpole`` / ``--model FILE.py:FUNC`` with ``--set``, ``--output``, ``--b0``,
+``--controller-bandwidth`` ..., ``--x0``, ``--u0``, ``--trim``.
 """
 
 from __future__ import annotations
@@ -17,10 +22,19 @@ from typing import Any
 from ..cli import ArgumentParser, add_input_file, emit, finite_float, positive_float
 from ..errors import AnalysisError
 from . import config_from_args
+from .model_options import (
+    RobotOption,
+    add_model_arguments,
+    check_robot_options,
+    is_robot_args,
+    model_from_args,
+)
 
-HELP = "linear analysis: ESO gain study, kinematic error model, velocity-loop margins"
+HELP = "linear analysis: ESO gain study, kinematic error model, loop margins (any --model)"
 
-__all__ = ["HELP", "add_arguments", "run"]
+#: Square-wave errors below this [m/s^2] print as "< floor" in the sweep table (the exact
+#: linear error of a fast ESO falls to 1e-250 and below: no meaning at that level).
+SQUARE_WAVE_PRINT_FLOOR = 1e-12
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -62,19 +76,18 @@ def _add_observer_parser(sub: Any) -> None:
         "observer",
         help="ESO gains: poles, disturbance bandwidth, noise gains, square-wave error",
         description="Analyse one ESO gain choice (default: the configuration's) or sweep the "
-        "bandwidth parameterisation beta1 = 2 w, beta2 = w^2.",
+        "bandwidth parameterisation beta1 = 2 w, beta2 = w^2 (robot); the ESO of the --model loop.",
     )
-    p.add_argument("--beta1", type=positive_float, help="velocity-estimate gain beta1 [1/s]")
-    p.add_argument("--beta2", type=positive_float, help="disturbance-estimate gain beta2 [1/s^2]")
+    robot = {"action": RobotOption, "type": positive_float}
+    p.add_argument("--beta1", **robot, help="robot: velocity-estimate gain beta1 [1/s]")
+    p.add_argument("--beta2", **robot, help="robot: disturbance-estimate gain beta2 [1/s^2]")
     p.add_argument(
         "--bandwidth",
         type=positive_float,
-        help="observer bandwidth w_o [rad/s] (beta1 = 2 w_o, beta2 = w_o^2)",
+        help="observer bandwidth w_o [rad/s] (robot: beta1 = 2 w_o, beta2 = w_o^2; a model: its ESO re-designed)",
     )
-    p.add_argument(
-        "--alpha", type=positive_float, default=None, help="fal exponent in (0, 1] (1 = linear ESO)"
-    )
-    p.add_argument("--delta", type=positive_float, default=None, help="fal linear-zone half width > 0")
+    p.add_argument("--alpha", **robot, default=None, help="robot: fal exponent in (0, 1] (1 = linear ESO)")
+    p.add_argument("--delta", **robot, default=None, help="robot: fal linear-zone half width > 0")
     p.add_argument(
         "--sample-time",
         type=positive_float,
@@ -88,11 +101,14 @@ def _add_observer_parser(sub: Any) -> None:
     )
     p.add_argument(
         "--simulate",
-        action="store_true",
-        help="also run the nonlinear square-wave scenario (300 s closed-loop simulation)",
+        action=RobotOption,
+        nargs=0,
+        default=False,
+        help="robot: also run the nonlinear square-wave scenario (300 s closed-loop simulation)",
     )
-    p.add_argument("--duration", type=positive_float, default=300.0, help="square-wave simulation length [s]")
+    p.add_argument("--duration", **robot, default=300.0, help="robot: square-wave simulation length [s]")
     _common(p)
+    add_model_arguments(p)
     p.set_defaults(_analysis=_observer)
 
 
@@ -116,35 +132,61 @@ def _add_kinematic_parser(sub: Any) -> None:
 
 
 def _add_loop_parser(sub: Any) -> None:
-    """``dmeda analyse loop``: the velocity loops broken at the plant input."""
+    """``dmeda analyse loop``: any closed loop broken at its control inputs (the robot's velocity loops)."""
     p = sub.add_parser(
         "loop",
-        help="velocity loops broken at the plant input: margins, Ms, Mt, bandwidths",
-        description="Loop-at-a-time analysis of the DME-DA velocity loops on the straight line.",
+        help="any closed loop broken at its control inputs: poles, margins, Ms, Mt, bandwidths",
+        description="Linearise the closed loop of --model at its operating point: named A/B/C/D, "
+        "poles, the stability verdict and its reason, and loop-at-a-time margins per control input. "
+        "For the robot (the default): the DME-DA velocity loops on the straight line.",
     )
-    p.add_argument("--v-ref", type=finite_float, default=0.5, help="reference speed v_r [m/s] (default 0.5)")
+    robot = {"action": RobotOption}
     p.add_argument(
-        "--omega-ref", type=finite_float, default=0.0, help="reference yaw rate [rad/s] (default 0)"
+        "--v-ref",
+        **robot,
+        type=finite_float,
+        default=0.5,
+        help="robot: reference speed v_r [m/s] (default 0.5)",
+    )
+    p.add_argument(
+        "--omega-ref",
+        **robot,
+        type=finite_float,
+        default=0.0,
+        help="robot: reference yaw rate [rad/s] (default 0)",
     )
     p.add_argument(
         "--eso",
+        **robot,
         choices=("paper", "recommended", "config"),
         default="config",
-        help="observer gains (default: the configuration's)",
+        help="robot: observer gains (default: the configuration's)",
     )
-    p.add_argument("--eso-beta1", type=positive_float, help="explicit beta1 (with --eso-beta2)")
-    p.add_argument("--eso-beta2", type=positive_float, help="explicit beta2 (with --eso-beta1)")
-    p.add_argument("--eso-bandwidth", type=positive_float, help="explicit observer bandwidth w_o [rad/s]")
+    p.add_argument(
+        "--eso-beta1", **robot, type=positive_float, help="robot: explicit beta1 (with --eso-beta2)"
+    )
+    p.add_argument(
+        "--eso-beta2", **robot, type=positive_float, help="robot: explicit beta2 (with --eso-beta1)"
+    )
+    p.add_argument(
+        "--eso-bandwidth", **robot, type=positive_float, help="robot: explicit observer bandwidth w_o [rad/s]"
+    )
     p.add_argument(
         "--coordinates",
+        **robot,
         choices=("acceleration", "torque"),
         default="acceleration",
-        help="cut at the decoupled control accelerations (default) or at the wheel torques",
+        help="robot: cut at the decoupled control accelerations (default) or at the wheel torques",
     )
     p.add_argument(
-        "--outer-loop", action="store_true", help="keep the kinematic loop closed (full tracking loop)"
+        "--outer-loop",
+        **robot,
+        nargs=0,
+        default=False,
+        help="robot: keep the kinematic loop closed (full tracking loop)",
     )
     _common(p)
+    add_model_arguments(p)
     p.set_defaults(_analysis=_loop)
 
 
@@ -181,9 +223,41 @@ def _observer_text(d: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _observer(args: argparse.Namespace, config: Any) -> None:
-    from ..analysis.observer import analyse_observer, observer_sweep, parse_sweep_range
+def _sweep_text(values: list[float], analyses: Any, recommended: float | None) -> str:
+    """The sweep table: the recommended bandwidth marked, errors below the floor as "< floor"."""
+    rows = ["  w_o [rad/s]  w_b [rad/s]  noise peak  noise H2  sq.err [m/s^2]  stable"]
+    for w, a in zip(values, analyses):
+        d = a.to_dict()
+        err = d["square_wave_error_max_linear"]
+        err_text = f"< {SQUARE_WAVE_PRINT_FLOOR:g}" if err < SQUARE_WAVE_PRINT_FLOOR else f"{err:.4g}"
+        mark = "*" if recommended is not None and abs(w - recommended) <= 1e-9 * recommended else " "
+        rows.append(
+            f"{mark} {w:11.4g}  {d['disturbance_bandwidth_rad_s']:11.4g}  {d['noise_gain_peak']:10.4g}  "
+            f"{d['noise_gain_h2']:8.4g}  {err_text:>14s}  {d['stable']}"
+        )
+    if recommended is not None:
+        inside = any(abs(w - recommended) <= 1e-9 * recommended for w in values)
+        rows.append(
+            f"recommended w_o = {recommended:g} rad/s (smallest candidate meeting the four observer design "
+            f"rules{'; marked *' if inside else '; not in this sweep'}): dmeda analyse observer --bandwidth "
+            f"{recommended:g}"
+        )
+    rows.append(
+        f"square-wave errors below {SQUARE_WAVE_PRINT_FLOOR:g} m/s^2 print as '< {SQUARE_WAVE_PRINT_FLOOR:g}'"
+    )
+    return "\n".join(rows)
 
+
+def _observer(args: argparse.Namespace, config: Any) -> None:
+    from ..analysis.observer import analyse_observer, observer_sweep, parse_sweep_range, recommend_bandwidth
+
+    check_robot_options(args)
+    if not is_robot_args(args):
+        from .analyse_model import model_observer
+
+        model_observer(args, model_from_args(args))
+        return
+    config = model_from_args(args).config
     if args.sweep_bandwidth is not None:
         if args.beta1 is not None or args.beta2 is not None or args.bandwidth is not None:
             raise AnalysisError("--sweep-bandwidth cannot be combined with --beta1/--beta2/--bandwidth")
@@ -194,19 +268,13 @@ def _observer(args: argparse.Namespace, config: Any) -> None:
             delta=config.eso.delta if args.delta is None else args.delta,
             sample_time=args.sample_time,
         )
-        payload = {"sweep": [a.to_dict() for a in sweep.analyses], "bandwidths_rad_s": values}
-
-        def text() -> str:
-            rows = ["w_o [rad/s]  w_b [rad/s]  noise peak  noise H2  sq.err [m/s^2]  stable"]
-            for w, a in zip(values, sweep.analyses):
-                d = a.to_dict()
-                rows.append(
-                    f"{w:11.4g}  {d['disturbance_bandwidth_rad_s']:11.4g}  {d['noise_gain_peak']:10.4g}  "
-                    f"{d['noise_gain_h2']:8.4g}  {d['square_wave_error_max_linear']:14.4g}  {d['stable']}"
-                )
-            return "\n".join(rows)
-
-        emit(args, payload, text)
+        recommended = recommend_bandwidth(config).bandwidth
+        payload = {
+            "sweep": [a.to_dict() for a in sweep.analyses],
+            "bandwidths_rad_s": values,
+            "recommended_bandwidth_rad_s": recommended,
+        }
+        emit(args, payload, lambda: _sweep_text(values, sweep.analyses, recommended))
         return
     gains = _observer_gains(args, config)
     result = analyse_observer(gains, sample_time=args.sample_time)
@@ -268,6 +336,15 @@ def _loop(args: argparse.Namespace, config: Any) -> None:
     from ..analysis.observer import eso_gains
     from ..analysis.report import eso_choice
 
+    check_robot_options(args)
+    ml = model_from_args(args)
+    if not ml.is_robot:
+        from .analyse_model import model_loop
+
+        model_loop(args, ml)
+        return
+    config = ml.config
+
     if args.eso_beta1 is not None or args.eso_beta2 is not None or args.eso_bandwidth is not None:
         gains = eso_gains(args.eso_beta1, args.eso_beta2, bandwidth=args.eso_bandwidth)
     else:
@@ -291,7 +368,7 @@ def _loop(args: argparse.Namespace, config: Any) -> None:
         for c in res.channels:
             d = c.to_dict()
             rows.append(
-                f"{c.channel:8s}  {d['gain_margin']:<8.4g}  {d['phase_margin_deg']:<8.4g}  "
+                f"{c.channel:8s}  {c.gain_margin:<8.4g}  {d['phase_margin_deg']:<8.4g}  "
                 f"{d['gain_crossover_rad_s']:<12.4g}  {d['delay_margin_s'] * 1e3:<17.4g}  {d['Ms']:<6.4g}  "
                 f"{d['Mt']:<6.4g}  {d['bandwidth_rad_s']:.4g}"
             )
@@ -320,6 +397,7 @@ def run(args: argparse.Namespace) -> int:
     int
         Exit status 0.
     """
-    config = config_from_args(args)
+    # loop and observer read --config through the model options (a user model's TOML file)
+    config = None if hasattr(args, "model") else config_from_args(args)
     args._analysis(args, config)
     return 0

@@ -27,7 +27,52 @@ from ..models.entry import ModelLoop, model_names, resolve_model
 from ..models.user_model import ControllerSpec, ModelConfig, load_model_config
 from . import config_from_args
 
-__all__ = ["add_model_arguments", "model_from_args", "controller_from_args", "is_robot_args"]
+__all__ = [
+    "add_model_arguments",
+    "model_from_args",
+    "controller_from_args",
+    "is_robot_args",
+    "RobotOption",
+    "check_robot_options",
+]
+
+
+class RobotOption(argparse.Action):
+    """An option of the robot model: stored as usual, and remembered as given.
+
+    ``nargs=0`` makes it a flag (stores ``const``, default True). :func:`check_robot_options`
+    refuses a given robot option with another ``--model``; the defaults stay the robot's.
+    """
+
+    def __init__(
+        self, option_strings: Any, dest: str, nargs: Any = None, const: Any = None, **kw: Any
+    ) -> None:
+        if nargs == 0 and const is None:
+            const = True
+        super().__init__(option_strings, dest, nargs=nargs, const=const, **kw)
+
+    def __call__(self, parser: Any, namespace: Any, values: Any, option_string: Any = None) -> None:
+        setattr(namespace, self.dest, self.const if self.nargs == 0 else values)
+        given = list(getattr(namespace, "_robot_options_given", ()))
+        given.append(option_string or self.dest)
+        namespace._robot_options_given = given
+
+
+def check_robot_options(args: argparse.Namespace) -> None:
+    """Refuse robot options (:class:`RobotOption`) given with a model that is not the robot.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Raises
+    ------
+    ModelError
+        Naming the first such option.
+    """
+    given = getattr(args, "_robot_options_given", ())
+    if given and not is_robot_args(args):
+        raise ModelError(f"{given[0]} is an option of the robot model (--model robot), not of {args.model}")
 
 
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
