@@ -6,6 +6,7 @@ linearisation  exact CasADi linearisation of named Functions -> control.StateSpa
 error_models   tracking-error LTI models (kinematic loop; full loop with velocity dynamics + ESO)
 stability      eigenvalues, damping, time scales, Lyapunov certificate
 loops          velocity loops broken at the plant input: margins, S, T, peaks, bandwidths
+model_loop     any closed loop (``--model``) at its operating point: poles, verdict, margins
 observer       ESO gain study (closed forms + python-control), recommendation
 observer_sim   time-domain side of the study (square wave, friction limit cycle, noise)
 frequency      frequency responses and the report's figures
@@ -32,9 +33,13 @@ _EXPORTS = {
     "kinematic_error_model": "error_models",
     "tracking_error_model": "error_models",
     "StabilityResult": "stability",
+    "stability_margins": "stability",
+    "MarginResult": "stability",
     "lyapunov_check": "stability",
     "loop_analysis": "loops",
     "LoopAnalysis": "loops",
+    "analyse_model_loop": "model_loop",
+    "ModelLoopAnalysis": "model_loop",
     "analyse_observer": "observer",
     "observer_sweep": "observer",
     "recommend_bandwidth": "observer",

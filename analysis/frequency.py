@@ -163,7 +163,7 @@ def bode_figure(
     systems: Mapping[str, Any],
     omega: ArrayLike | None = None,
     title: str = "Bode diagram",
-    margins: Mapping[str, Mapping[str, float]] | None = None,
+    margins: Mapping[str, Any] | None = None,
 ) -> Figure:
     """Bode magnitude/phase of several SISO systems.
 
@@ -176,8 +176,9 @@ def bode_figure(
     title : str
         Figure title.
     margins : mapping, optional
-        ``label -> {"gain_crossover_rad_s", "phase_margin_deg"}``: marks the gain
-        crossover and the phase margin.
+        ``label -> {"gain_crossover_rad_s", "phase_margin_deg"}`` or ``label ->``
+        :class:`~.stability.MarginResult` (what :func:`~.stability.stability_margins`
+        returns) or :class:`~.loops.ChannelLoop`: marks the gain crossover and the phase margin.
 
     Returns
     -------
@@ -191,6 +192,8 @@ def bode_figure(
         phase = phase - 360.0 * np.floor(phase[-1] / 360.0 + 1.0)  # high-frequency phase in [−360, 0)
         ax[1, 0].semilogx(fr.omega, phase, color=line.get_color())
         m = (margins or {}).get(label)
+        if m is not None and not isinstance(m, Mapping):
+            m = m.to_dict()  # a MarginResult / ChannelLoop
         if m and np.isfinite(m.get("gain_crossover_rad_s", np.nan)):
             wc = m["gain_crossover_rad_s"]
             ax[0, 0].axvline(wc, color=line.get_color(), ls=":", lw=1)
