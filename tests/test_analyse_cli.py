@@ -64,3 +64,122 @@ def test_bad_input_exits_2(args, match, capsys):
     out, err = capsys.readouterr()
     assert match in err and err.count("\n") == 1
     assert out == ""
+
+
+# ---------------------------------------------------------------- --model (issue 24)
+from conftest import FIXTURES  # noqa: E402
+
+PLANTS = FIXTURES / "models" / "plants.py"
+MSD = ("--model", f"{PLANTS}:msd", "--output", "pos", "--b0", "1", "--controller-bandwidth", "2")
+
+
+def _main_json(capsys, *args):
+    assert main(["analyse", *args, "--json"]) == 0
+    out, _err = capsys.readouterr()
+    assert out.count("\n") == 1
+    return out
+
+
+@pytest.mark.parametrize("extra", [(), ("--eso", "paper"), ("--coordinates", "torque", "--outer-loop")])
+def test_robot_through_model_robot_is_bitwise_the_same(capsys, extra):
+    plain = _main_json(capsys, "loop", *extra)
+    robot = _main_json(capsys, "loop", "--model", "robot", *extra)
+    assert plain == robot
+    for ch in json.loads(plain)["channels"].values():
+        assert ch["gain_margin"] is None or isinstance(ch["gain_margin"], float)  # never "inf"
+    assert json.loads(_main_json(capsys, "loop"))["channels"]["v"]["gain_margin"] is None
+
+
+def test_robot_set_changes_the_robot(capsys):
+    base = json.loads(_main_json(capsys, "loop"))
+    more = json.loads(_main_json(capsys, "loop", "--set", "friction_theta=1.0"))
+    # the smoothed yaw friction linearises to F_theta/(I v_s): half of it, a slower lateral pole
+    assert "= 125 1/s" in more["notes"][0] and "= 250 1/s" in base["notes"][0]
+    assert base["closed_loop_poles"] != more["closed_loop_poles"]
+
+
+def test_loop_of_a_user_model(capsys):
+    d = json.loads(_main_json(capsys, "loop", *MSD))
+    assert d["model"] == f"{PLANTS}:msd" and d["stable"] is True
+    assert d["reason"].startswith("stable: slowest pole")
+    assert set(d["channels"]) == {"F"}
+    ch = d["channels"]["F"]
+    assert ch["gain_margin"] is None and 0 < ch["phase_margin_deg"] < 180
+    assert ch["delay_margin_s"] == pytest.approx(
+        np.radians(ch["phase_margin_deg"]) / ch["gain_crossover_rad_s"]
+    )
+
+
+def test_loop_of_the_motor_names_its_uncontrolled_integrator(capsys):
+    args = ("--model", f"{PLANTS}:motor", "--output", "omega", "--b0", "2", "--controller-bandwidth", "5")
+    assert main(["analyse", "loop", *args]) == 0
+    out, _ = capsys.readouterr()
+    assert out.splitlines()[0].endswith("marginally stable: pole 0 from theta (not fed back)")
+
+
+def test_trim_and_config_file(capsys, tmp_path):
+    d = json.loads(_main_json(capsys, "loop", *MSD, "--x0", "pos=0.5", "--trim"))
+    assert d["trimmed"] is True and d["operating_point"]["x"]["eso_z3"] == pytest.approx(-1.0)
+    cfg = tmp_path / "msd.toml"
+    cfg.write_text(
+        '[controller]\noutput = "pos"\nb0 = 1.0\ncontroller_bandwidth = 2.0\n[parameters]\nk = 4.0\n'
+    )
+    e = json.loads(_main_json(capsys, "loop", "--model", f"{PLANTS}:msd", "--config", str(cfg)))
+    assert e["operating_point"]["p"]["k"] == 4.0
+    f = json.loads(
+        _main_json(capsys, "loop", "--model", f"{PLANTS}:msd", "--config", str(cfg), "--set", "k=2")
+    )
+    assert f == {**f, "channels": json.loads(_main_json(capsys, "loop", *MSD))["channels"]}  # CLI wins
+
+
+def test_observer_of_a_user_model(capsys):
+    d = json.loads(_main_json(capsys, "observer", *MSD))
+    assert d["order"] == 3 and d["stable"] is True
+    np.testing.assert_allclose([p[0] for p in d["poles"]], [-10.0] * 3, rtol=1e-4)  # omega_o = 5 omega_c
+    s = json.loads(_main_json(capsys, "observer", *MSD, "--sweep-bandwidth", "5:20:2"))
+    assert [r["bandwidth_rad_s"] for r in s["sweep"]] == pytest.approx([5.0, 20.0])
+    assert all(r["loop_stable"] for r in s["sweep"])
+    b = json.loads(_main_json(capsys, "observer", *MSD, "--bandwidth", "20"))
+    assert b["beta"] == pytest.approx([60.0, 1200.0, 8000.0])
+
+
+def test_robot_sweep_marks_the_recommendation_and_floors_tiny_errors(capsys):
+    assert main(["analyse", "observer", "--sweep-bandwidth", "10:40:2"]) == 0
+    out, _ = capsys.readouterr()
+    rows = out.splitlines()
+    marked = [r for r in rows if r.startswith("*")]
+    assert len(marked) == 1 and marked[0].split()[1] == "40"
+    assert "< 1e-12" in marked[0] and "e-2" not in out.replace("1e-12", "")
+    assert any(r.startswith("recommended w_o = 40 rad/s") for r in rows)
+    d = json.loads(_main_json(capsys, "observer", "--sweep-bandwidth", "10:40:2"))
+    assert d["recommended_bandwidth_rad_s"] == 40.0
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (("loop", "--model", f"{PLANTS}:nothere"), "no function 'nothere'"),
+        (("loop", "--model", f"{PLANTS}:raises"), "raises() failed: RuntimeError: no model today"),
+        (("loop", "--model", f"{PLANTS}:exits"), "exits() failed: called sys.exit(3)"),
+        (("loop", "--model", f"{PLANTS}:wrong_type"), "must return a model with ode() and layouts"),
+        (("loop", *MSD[:3], "posx", *MSD[4:]), "--output 'posx': the model has no state 'posx'"),
+        (
+            ("loop", "--model", f"{PLANTS}:msd_no_defaults", *MSD[2:]),
+            "parameter(s) 'm', 'c', 'k' have no default",
+        ),
+        (("loop", *MSD, "--x0", "pos=0.5"), "not an equilibrium: dvel/dt = -1; pass --trim"),
+        (("loop", *MSD, "--set", "kk=1"), "unknown parameter 'kk'; did you mean 'k'?"),
+        (("loop", *MSD, "--set", "m=-1"), "m = -1 lies outside its bounds"),
+        (("loop", *MSD, "--set", "m"), "--set must be NAME=VALUE"),
+        (("loop", *MSD, "--v-ref", "1"), "--v-ref is an option of the robot model"),
+        (("observer", *MSD, "--beta1", "10"), "--beta1 is an option of the robot model"),
+        (("loop", "--model", "cartpol"), "did you mean 'cartpole'?"),
+        (("loop", "--x0", "x=1"), "--x0/--u0/--trim are for a user model"),
+        (("loop", "--model", f"{PLANTS}:msd_loop", "--b0", "2"), "returned a closed loop"),
+    ],
+)
+def test_model_bad_input_exits_2_with_one_line(args, match, capsys):
+    assert main(["analyse", *args]) == 2
+    out, err = capsys.readouterr()
+    assert match in err and err.count("\n") == 1
+    assert out == ""
