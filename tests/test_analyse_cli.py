@@ -183,3 +183,41 @@ def test_model_bad_input_exits_2_with_one_line(args, match, capsys):
     out, err = capsys.readouterr()
     assert match in err and err.count("\n") == 1
     assert out == ""
+
+
+def _console_blocks(text: str) -> list[tuple[list[str], list[str]]]:
+    """``(commands, expected lines)`` of every ``.. code-block:: console`` of an rst page."""
+    blocks, current = [], None
+    for line in text.splitlines():
+        if line.startswith(".. code-block:: console"):
+            current = ([], [])
+            blocks.append(current)
+        elif current is not None and line.startswith("   ") and line.strip():
+            body = line[3:]
+            (current[0] if body.startswith("$ ") else current[1]).append(body)
+        elif current is not None and line.strip() and not line.startswith(" "):
+            current = None
+    return blocks
+
+
+def test_your_system_page_commands_run_and_print_what_it_shows(capsys, tmp_path, monkeypatch):
+    """docs/your_system.rst: every ``$ dmeda`` command exits 0 (run from a scratch folder,
+    example paths made absolute) and prints every line the page shows under it."""
+    import shlex
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    blocks = _console_blocks((root / "docs" / "your_system.rst").read_text(encoding="utf-8"))
+    assert len(blocks) >= 5
+    monkeypatch.chdir(tmp_path)
+    for commands, expected in blocks:
+        printed = []
+        for command in commands:
+            argv = shlex.split(command[2:])
+            assert argv[0] == "dmeda"
+            argv = [a.replace("examples/", f"{root}/examples/") for a in argv[1:]]
+            assert main(argv) == 0, command
+            out, _err = capsys.readouterr()
+            printed.append(out.replace(f"{root}/", ""))
+        for line in expected:
+            assert line in "".join(printed), line

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from examples import cartpole, fmu_cosim, observer_study, plan_and_track, two_link_arm
+from examples import cartpole, dc_motor, fmu_cosim, observer_study, plan_and_track, two_link_arm
 
 
 def test_plan_and_track(tmp_path):
@@ -58,3 +58,9 @@ def test_cartpole(tmp_path):
     assert 1.8 < cosim["ratio_h2_h1"] < 2.2
     for name in ("cartpole.json", "cartpole_poles.png", "cartpole_bode.png", "cartpole.fmu"):
         assert (tmp_path / name).is_file()
+
+
+def test_dc_motor(tmp_path):
+    out = dc_motor.main(tmp_path)
+    assert out["speed"]["reason"] == "marginally stable: pole 0 from theta (not fed back)"
+    assert out["angle"]["stable"] is True and (tmp_path / "summary.json").is_file()
