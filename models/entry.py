@@ -27,6 +27,7 @@ equilibrium raises :class:`~dmeda_ctrl.errors.ModelError` naming the state that 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -39,7 +40,7 @@ from dmeda_ctrl.errors import ModelError
 from dmeda_ctrl.layout import Layout
 
 from .adrc import adrc_controller
-from .builtin import BUILTIN_MODELS
+from .builtin import BUILTIN_MODELS, BuiltinModel
 from .model_file import model_arguments, run_model_file
 from .operating_point import EQUILIBRIUM_TOL, operating_point
 from .user_model import ControllerSpec, NamedModel, named_model, set_parameters
@@ -112,7 +113,9 @@ class ModelLoop:
 
     @property
     def control_inputs(self) -> tuple[str, ...]:
-        """Names of the inputs the loop is cut at (one per entry of ``u_p``)."""
+        """Names of the inputs the loop is cut at (one per entry of ``u_p``; none for the robot)."""
+        if self.loop is None:
+            return ()
         names = getattr(self.loop, "control_inputs", None)
         if names is None:
             single = getattr(self.loop, "control_input", None)
@@ -129,7 +132,7 @@ class ModelLoop:
         -------
         dict
         """
-        if self.is_robot:
+        if self.x0 is None or self.u0 is None or self.p0 is None:
             raise ModelError("the robot model has no single operating point; use its config")
         return {"x": self.x0, "u": self.u0, "p": self.p0}
 
@@ -173,34 +176,27 @@ def _robot(parameters: Mapping[str, Any], config: Config | None, where: str) -> 
     return ModelLoop(name="robot", config=cfg)
 
 
-def _source(model: str) -> tuple[Any, str, ControllerSpec | None, Any]:
-    """(value, where, default controller factory or None, builtin or None)."""
+def _source(model: str) -> tuple[Any, str, BuiltinModel | None]:
+    """What ``--model`` names: (value, where, the built-in or None)."""
     if model in BUILTIN_MODELS:
         b = BUILTIN_MODELS[model]
-        return b.build(), f"--model {model}", None, b
+        return b.build(), f"--model {model}", b
     if ":" not in model:
-        import difflib
-
         close = difflib.get_close_matches(model, model_names(), n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise ModelError(
             f"--model {model!r} is neither a built-in ({', '.join(model_names())}) nor FILE.py:FUNC{hint}"
         )
     value, where = run_model_file(model, ModelError)
-    return value, where, None, None
+    return value, where, None
 
 
 def _close(named: NamedModel, spec: ControllerSpec, where: str) -> Any:
-    missing = [
-        opt
-        for opt, v in (
-            ("--output", spec.output),
-            ("--b0", spec.b0),
-            ("--controller-bandwidth", spec.controller_bandwidth),
-        )
-        if v is None
-    ]
-    if missing:
+    output, b0, w_c = spec.output, spec.b0, spec.controller_bandwidth
+    if output is None or b0 is None or w_c is None:
+        missing = [
+            o for o, v in (("--output", output), ("--b0", b0), ("--controller-bandwidth", w_c)) if v is None
+        ]
         raise ModelError(
             f"{where} returned a model, not a closed loop: close it with ADRC by giving "
             f"{', '.join(missing)} (or a [controller] table in --config)"
@@ -210,19 +206,35 @@ def _close(named: NamedModel, spec: ControllerSpec, where: str) -> Any:
         (spec.control_input, named.inputs, "--control-input"),
     ):
         if name is not None and name not in lay.names:
-            import difflib
-
             close = difflib.get_close_matches(name, lay.names, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else f"; valid: {', '.join(lay.names)}"
             raise ModelError(f"{opt} {name!r}: the model has no {lay.title} {name!r}{hint}")
-    return adrc_controller(
-        named,
-        spec.output,
-        spec.b0,
-        spec.controller_bandwidth,
-        spec.observer_bandwidth,
-        control_input=spec.control_input,
-    )
+    return adrc_controller(named, output, b0, w_c, spec.observer_bandwidth, control_input=spec.control_input)
+
+
+def _loop_of(
+    value: Any,
+    where: str,
+    controller: ControllerSpec | None,
+    parameters: Mapping[str, Any],
+    builtin: BuiltinModel | None,
+) -> tuple[Any, NamedModel | None, ControllerSpec | None, np.ndarray]:
+    """(loop, plant or None, controller settings or None, parameter vector)."""
+    if is_loop(value):
+        if controller is not None and controller.given:
+            raise ModelError(f"{where} returned a closed loop: --output/--b0/... apply to models only")
+        _check_loop(value, where)
+        lay = set_parameters(value.parameters, parameters, "--set")
+        loop = value
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            loop = dataclasses.replace(value, parameters=lay)
+        return loop, None, None, lay.defaults
+    named = named_model(model_arguments(value, where), where).with_parameters(parameters)
+    named.require_defined(where)
+    spec = controller or ControllerSpec()
+    if builtin is not None:
+        spec = builtin.controller(dict(zip(named.parameters.names, named.p0))).merged(spec)
+    return _close(named, spec, where), named, spec, named.p0
 
 
 def resolve_model(
@@ -274,23 +286,9 @@ def resolve_model(
         if x0 or u0 or trim:
             raise ModelError("--x0/--u0/--trim are for a user model; the robot's operating point is --v-ref")
         return _robot(parameters, config, "--set")
-    value, where, _, builtin = _source(model)
-    if is_loop(value):
-        if controller is not None and controller.given:
-            raise ModelError(f"{where} returned a closed loop: --output/--b0/... apply to models only")
-        _check_loop(value, where)
-        loop, named, spec = value, None, None
-        lay = set_parameters(loop.parameters, parameters, "--set")
-        if dataclasses.is_dataclass(loop):
-            loop = dataclasses.replace(loop, parameters=lay)
-    else:
-        named = named_model(model_arguments(value, where), where).with_parameters(parameters)
-        named.require_defined(where)
-        spec = controller or ControllerSpec()
-        if builtin is not None:
-            spec = builtin.controller(dict(zip(named.parameters.names, named.p0))).merged(spec)
-        loop = _close(named, spec, where)
-    xv, uv, pv, residual = operating_point(loop, named, x0 or {}, u0 or {}, trim, where)
+    value, where, builtin = _source(model)
+    loop, named, spec, p = _loop_of(value, where, controller, parameters, builtin)
+    xv, uv, pv, residual = operating_point(loop, named, x0 or {}, u0 or {}, trim, where, p=p)
     return ModelLoop(
         name=model,
         loop=loop,
@@ -328,11 +326,12 @@ def with_observer_bandwidth(ml: ModelLoop, bandwidth: float) -> ModelLoop:
         raise ModelError(f"{ml.name}: only a model closed by ADRC here can change its observer bandwidth")
     spec = dataclasses.replace(ml.controller, observer_bandwidth=float(bandwidth))
     loop = _close(ml.model, spec, f"--model {ml.name}")
+    point = ml.point()
     plant = ml.loop.states.group("plant")
-    xp = dict(zip(plant.names, ml.x0[: plant.size]))
-    uc0 = 0.0 - float(ml.x0[-1]) / ml.loop.b0
-    others = dict(zip(ml.loop.inputs.names[1:], ml.u0[1:]))
+    xp = dict(zip(plant.names, point["x"][: plant.size]))
+    uc0 = 0.0 - float(point["x"][-1]) / ml.loop.b0
+    others = dict(zip(ml.loop.inputs.names[1:], point["u"][1:]))
     x, u, p, residual = operating_point(
-        loop, ml.model, xp, {**others, ml.loop.control_input: uc0}, False, f"--model {ml.name}"
+        loop, ml.model, xp, {**others, ml.loop.control_input: uc0}, False, f"--model {ml.name}", p=point["p"]
     )
     return dataclasses.replace(ml, loop=loop, controller=spec, x0=x, u0=u, p0=p, residual=residual)

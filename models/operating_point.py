@@ -108,13 +108,13 @@ def _adrc_point(
     u0: Mapping[str, Any],
     trim: bool,
     where: str,
+    p: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     plant = loop.states.group("plant")
     for name in x0:
         if name in loop.states.names and name not in plant.names:
             raise ModelError(f"--x0 {name}: an observer state; it starts on the plant's output")
     xp = _vector(plant, x0, "plant state", "--x0")
-    p = loop.parameters.defaults
     ci = loop.control_input
     ref = loop.inputs.names[0]
     if ref in u0:
@@ -148,6 +148,7 @@ def operating_point(
     u0: Mapping[str, Any],
     trim: bool,
     where: str,
+    p: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """The closed loop's equilibrium ``(x0, u0, p0)`` and its residual ``max |f|``.
 
@@ -163,6 +164,8 @@ def operating_point(
         Solve the constant control input (ADRC loops only).
     where : str
         The model, for messages.
+    p : ndarray, optional
+        Parameter vector (default: the loop's parameter defaults).
 
     Returns
     -------
@@ -173,11 +176,11 @@ def operating_point(
     ModelError
         Unknown names, a point that is not an equilibrium, a trim that finds none.
     """
+    p = loop.parameters.defaults if p is None else np.asarray(p, dtype=float)
     if is_adrc_loop(loop):
-        return _adrc_point(loop, named, x0, u0, trim, where)
+        return _adrc_point(loop, named, x0, u0, trim, where, p)
     if trim:
         raise ModelError(f"{where}: --trim needs an ADRC loop (x0(plant_x0, p, disturbance), b0, output)")
     x = _vector(loop.states, x0, "state", "--x0")
     u = _vector(loop.inputs, u0, "input", "--u0")
-    p = loop.parameters.defaults
     return x, u, p, _check(loop, x, u, p, where, "give --x0/--u0 at an equilibrium")

@@ -136,6 +136,10 @@ def test_p_controlled_msd_has_an_infinite_gain_margin_and_null_in_json():
     m, cc, k, kp = 1.0, 0.4, 2.0, 5.0
     ref = np.roots([m, cc, k + kp])
     assert _rel(np.sort_complex(res.closed_loop.eigenvalues), np.sort_complex(ref)) <= 1e-12
+    # --set reaches a loop returned by the model file
+    stiff = analyse_model_loop(resolve_model(f"{PLANTS}:p_controlled_msd", parameters={"k": 4.0}))
+    ref = np.roots([m, cc, 4.0 + kp])
+    assert _rel(np.sort_complex(stiff.closed_loop.eigenvalues), np.sort_complex(ref)) <= 1e-12
 
 
 def test_json_form_has_the_robot_keys_and_named_matrices():

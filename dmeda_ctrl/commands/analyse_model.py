@@ -124,8 +124,8 @@ def model_observer(args: argparse.Namespace, ml: ModelLoop) -> None:
         emit(args, payload, table)
         return
     sub = ml if args.bandwidth is None else with_observer_bandwidth(ml, args.bandwidth)
-    a = analyse_observer(_eso(sub), sample_time=args.sample_time)
-    payload = {"model": ml.name, **a.to_dict()}
+    analysis = analyse_observer(_eso(sub), sample_time=args.sample_time)
+    payload = {"model": ml.name, **analysis.to_dict()}
 
     def text() -> str:
         d = payload
