@@ -10,6 +10,11 @@ reference    line / circle / table reference trajectories, reference files
 disturbance  time-varying disturbance profiles and the CLI specs
 eso          linear and ``fal`` extended state observer (paper Eq. 9-11), ESO design of any order
 adrc         linear ADRC around any ode(x, u, p) model
+entry        one model entry point (``--model robot|cartpole|FILE.py:FUNC``) -> ModelLoop
+user_model   a user's model with names, ControllerSpec, the model's TOML file
+model_file   running FILE.py:FUNC (the loader of every --model option)
+operating_point  the closed loop's equilibrium from the plant's, trim
+builtin      built-in example models (the cart-pole)
 kinematic    Kanayama kinematic controller and its exact time derivative (paper Eq. 12)
 velocity     pluggable velocity-controller interface and registry
 baselines    the paper's baselines PSO-GA-PID, ACO-NN, GA-SMC
@@ -58,6 +63,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "mechanics": ("MechanicalModel", "christoffel_matrix", "lagrange_terms", "kkt_solution"),
     "derivation": ("DerivedRobotModel", "derive_robot"),
     "adrc": ("ADRCLoop", "ADRCSimulation", "adrc_controller", "controller_gains"),
+    "entry": ("ModelLoop", "resolve_model", "model_names", "with_observer_bandwidth"),
+    "user_model": ("NamedModel", "named_model", "ControllerSpec", "load_model_config"),
     "reference": (
         "REFERENCE_NAMES",
         "TABLE_KEYS",
