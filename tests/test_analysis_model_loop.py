@@ -81,7 +81,9 @@ def test_margins_equal_python_control_on_the_full_cut_loop(case):
     (c,) = res.channels
     assert c.phase_margin_deg == pytest.approx(pm, rel=1e-9)
     assert c.gain_crossover_rad_s == pytest.approx(wgc, rel=1e-9)
-    assert c.delay_margin_s == pytest.approx(math.radians(pm) / wgc, rel=1e-9)
+    _, pms, _, _, wgcs, _ = control.stability_margins(L, epsw=MARGIN_EPSW, returnall=True)
+    delay = min(math.radians(p % 360.0) / w for p, w in zip(pms, wgcs))  # over every gain crossover
+    assert c.delay_margin_s == pytest.approx(delay, rel=1e-9)
     if math.isinf(c.gain_margin):
         assert not gm <= GAIN_MARGIN_INFINITE
     else:

@@ -11,7 +11,7 @@ from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.io import check_output_directory, output_directory
 from dmeda_ctrl.registry import Registry
 
-from . import exp_control, exp_planning
+from . import exp_control, exp_planning, model_loop
 from .report import write_report
 from .results import BenchContext, ExperimentResult, Table
 from .runner import Executor
@@ -110,6 +110,7 @@ EXPERIMENTS.register("table2", table2, help="Table 2: practical performance")
 EXPERIMENTS.register("speed", exp_planning.speed, help="simulation speed benchmark")
 EXPERIMENTS.register("planning", exp_planning.planning, help="planning benchmarks")
 EXPERIMENTS.register("fmu", exp_planning.fmu, help="FMU co-simulation benchmark")
+EXPERIMENTS.register("model", model_loop.model, help="analyse loop --model: accuracy targets")
 ALL = tuple(EXPERIMENTS)
 
 

@@ -1,0 +1,180 @@
+"""``dmeda bench model``: the targets of ``dmeda analyse loop --model`` (issue 24).
+
+* the closed-loop poles and the margins equal python-control's on the same linearisation
+  to 1e-9 relative (poles: ``control.poles`` of the linearised loop; margins:
+  ``control.stability_margins`` of the full-order cut loop, without the minimal realisation
+  the analysis uses);
+* the linearisation equals a central finite difference of the loop Function to 1e-7
+  (relative to the largest entry);
+* the robot through ``--model robot`` gives the same JSON, byte for byte, as the dedicated
+  path (``loop_analysis`` on the default configuration).
+
+Cases: the built-in cart-pole at the hanging equilibrium, the cart-pole with a heavier
+pendulum at a trimmed cart position, and the robot. The analysis time is a timing table.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from .results import BenchContext, ExperimentResult, Table
+from .runner import Task, map_tasks
+
+__all__ = ["model_loop_targets", "model", "POLE_MARGIN_RTOL", "FD_RTOL"]
+
+#: Poles and margins against python-control (relative).
+POLE_MARGIN_RTOL = 1e-9
+
+#: Exact linearisation against central differences (relative to the largest entry).
+FD_RTOL = 1e-7
+
+_CASES: dict[str, dict[str, Any]] = {
+    "cartpole (hanging)": {},
+    "cartpole (m = 0.5, trimmed at x = 0.5)": {"parameters": {"m": 0.5}, "x0": {"x": 0.5}, "trim": True},
+}
+
+
+def _rel(a: Any, b: Any) -> float:
+    a, b = np.asarray(a, dtype=complex), np.asarray(b, dtype=complex)
+    return float(np.abs(a - b).max(initial=0.0) / max(1.0, float(np.abs(b).max(initial=0.0))))
+
+
+def _case(kwargs: dict[str, Any]) -> dict[str, Any]:
+    import control
+
+    from dmeda_ctrl.analysis.linearisation import finite_difference_jacobians, linearise_function
+    from dmeda_ctrl.analysis.model_loop import analyse_model_loop
+    from dmeda_ctrl.analysis.stability import MARGIN_EPSW
+    from dmeda_ctrl.models.entry import resolve_model
+
+    ml = resolve_model("cartpole", **kwargs)
+    t0 = time.perf_counter()
+    res = analyse_model_loop(ml)
+    seconds = time.perf_counter() - t0
+    lin = res.linear
+    poles = np.sort_complex(np.asarray(control.poles(control.ss(lin.A, lin.B, lin.C, lin.D))))
+    A_fd, B_fd = finite_difference_jacobians(ml.loop.f, ml.point())
+    fd = max(
+        float(np.abs(lin.A - A_fd).max() / max(1.0, np.abs(lin.A).max())),
+        float(np.abs(lin.B - B_fd).max() / max(1.0, np.abs(lin.B).max())),
+    )
+    cut = linearise_function(
+        ml.loop.cut,
+        {"x": ml.x0, "u_p": [0.0], "u": ml.u0, "p": ml.p0},
+        states="x",
+        inputs=("u_p",),
+        outputs="u_c",
+        derivative="xdot",
+    )
+    L = control.ss(cut.A, cut.B, -cut.C, -cut.D)
+    gm, pm, _sm, _wpc, wgc, _ = control.stability_margins(L, epsw=MARGIN_EPSW)
+    _, pms, _, _, wgcs, _ = control.stability_margins(L, epsw=MARGIN_EPSW, returnall=True)
+    delay = min(math.radians(p % 360.0) / w for p, w in zip(pms, wgcs))  # every gain crossover
+    (c,) = res.channels
+    pairs = [(c.phase_margin_deg, pm), (c.gain_crossover_rad_s, wgc), (c.delay_margin_s, delay)]
+    if math.isfinite(c.gain_margin):
+        pairs.append((c.gain_margin, gm))
+    margins = max(abs(a - b) / max(abs(b), 1e-300) for a, b in pairs)
+    return {
+        "poles_rel_diff": _rel(np.sort_complex(res.closed_loop.eigenvalues), poles),
+        "margins_rel_diff": float(margins),
+        "fd_rel_diff": fd,
+        "verdict": res.closed_loop.verdict,
+        "phase_margin_deg": c.phase_margin_deg,
+        "states": lin.n_states,
+        "analyse_seconds": seconds,
+    }
+
+
+def model_loop_targets(quick: bool = False) -> dict[str, Any]:
+    """Measure the targets on every case (the benchmark task).
+
+    Parameters
+    ----------
+    quick : bool
+        Unused (the cases are small); kept for the bench protocol.
+
+    Returns
+    -------
+    dict
+        ``cases`` (name -> numbers), ``robot_bitwise`` (bool), the tolerances.
+    """
+    del quick
+    from dmeda_ctrl.analysis.loops import loop_analysis
+    from dmeda_ctrl.config import default_config
+    from dmeda_ctrl.io import dumps_json
+    from dmeda_ctrl.models.entry import resolve_model
+
+    cases = {name: _case(kwargs) for name, kwargs in _CASES.items()}
+    robot = resolve_model("robot").config
+    same = dumps_json(loop_analysis(default_config()).to_dict()) == dumps_json(loop_analysis(robot).to_dict())
+    return {
+        "cases": cases,
+        "robot_bitwise": bool(same),
+        "pole_margin_rtol": POLE_MARGIN_RTOL,
+        "fd_rtol": FD_RTOL,
+    }
+
+
+def model(ctx: BenchContext) -> ExperimentResult:
+    """``dmeda bench model``: the accuracy targets of ``analyse loop --model``.
+
+    Parameters
+    ----------
+    ctx : BenchContext
+        Bench context.
+
+    Returns
+    -------
+    ExperimentResult
+    """
+    remote = ctx.executor if ctx.executor is not None and ctx.executor.kind == "dask" else None
+    task = Task("dmeda_ctrl.bench.model_loop:model_loop_targets", {"quick": ctx.quick})
+    data = map_tasks(remote, [task], "model")[0]
+    rows, timing = [], []
+    for name, case in data["cases"].items():
+        ok = case["poles_rel_diff"] <= POLE_MARGIN_RTOL and case["margins_rel_diff"] <= POLE_MARGIN_RTOL
+        ok = ok and case["fd_rel_diff"] <= FD_RTOL
+        rows.append(
+            {
+                "case": name,
+                "states": case["states"],
+                "verdict": case["verdict"],
+                "poles vs python-control": f"{case['poles_rel_diff']:.2e}",
+                "margins vs python-control": f"{case['margins_rel_diff']:.2e}",
+                "A, B vs central differences": f"{case['fd_rel_diff']:.2e}",
+                "targets": "met" if ok else "NOT met",
+            }
+        )
+        timing.append({"case": name, "analyse_seconds": case["analyse_seconds"]})
+    rows.append(
+        {
+            "case": "robot: --model robot JSON == dedicated path",
+            "targets": "met" if data["robot_bitwise"] else "NOT met",
+        }
+    )
+    res = ExperimentResult(
+        "model",
+        "analyse loop --model: accuracy targets",
+        [
+            Table(
+                "model",
+                "Poles, margins and linearisation against independent paths",
+                rows,
+                note=f"targets: poles and margins <= {POLE_MARGIN_RTOL:g} relative to python-control on the "
+                f"same linearisation; A, B <= {FD_RTOL:g} relative to central differences; the robot's "
+                "JSON identical through --model robot.",
+            ),
+            Table("model_timing", "analyse_model_loop wall time", timing, timing=True),
+        ],
+        data=data,
+    )
+    missed = [r["case"] for r in rows if r["targets"] != "met"]
+    res.notes.append(
+        "analyse loop --model targets: " + ("all met." if not missed else f"NOT met for {', '.join(missed)}.")
+    )
+    return res
