@@ -26,7 +26,20 @@ from ..limits import check_limit
 
 HELP = "reproduce the paper's tables and figures (Table 1, Figs. 7-11, Table 2) beside the paper's numbers"
 
-CHOICES = ("all", "table1", "table2", "fig7", "fig8", "fig9", "fig10", "fig11", "speed", "planning", "fmu", "model")
+CHOICES = (
+    "all",
+    "table1",
+    "table2",
+    "fig7",
+    "fig8",
+    "fig9",
+    "fig10",
+    "fig11",
+    "speed",
+    "planning",
+    "fmu",
+    "model",
+)
 
 __all__ = ["HELP", "CHOICES", "add_arguments", "run"]
 
