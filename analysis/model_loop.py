@@ -27,12 +27,9 @@ from dmeda_ctrl.models.entry import ModelLoop
 
 from .linearisation import LinearisationResult, linearise_function
 from .loops import ChannelLoop, channel_loop
-from .stability import StabilityResult, stability
+from .stability import StabilityResult, stability, stability_reason
 
 __all__ = ["ModelLoopAnalysis", "analyse_model_loop", "stability_reason", "loop_linearisation"]
-
-#: A state "is fed back" unless its column of A is zero to this relative size.
-_FEEDBACK_TOL = 1e-12
 
 
 @dataclass(frozen=True)
@@ -101,55 +98,6 @@ class ModelLoopAnalysis:
             "channels": {c.channel: c.to_dict() for c in self.channels},
             "notes": list(self.notes),
         }
-
-
-def _dominant_state(vec: np.ndarray, names: tuple[str, ...]) -> int:
-    return int(np.argmax(np.abs(vec))) if len(names) else 0
-
-
-def stability_reason(A: Any, result: StabilityResult) -> str:
-    """One line saying why *result* has its verdict.
-
-    Stable: the slowest pole. Marginal or unstable: every pole on the axis or to its right,
-    each with the state its eigenvector lives on (largest component) and ``(not fed back)``
-    when nothing in the loop depends on that state (its column of A is zero): an
-    uncontrolled integrator such as a motor angle that is not measured.
-
-    Parameters
-    ----------
-    A : array_like
-        The closed-loop state matrix.
-    result : StabilityResult
-        Its :func:`~.stability.stability` (with state names).
-
-    Returns
-    -------
-    str
-    """
-    A = np.asarray(A, dtype=float)
-    names = result.state_names or tuple(f"x{i}" for i in range(A.shape[0]))
-    ev, vecs = np.linalg.eig(A)
-    scale = 1e-9 * max(1.0, float(np.linalg.norm(A, 2)))
-
-    def where(lam: complex) -> str:
-        k = int(np.argmin(np.abs(ev - lam)))
-        j = _dominant_state(vecs[:, k], names)
-        col = np.abs(A[:, j]).max(initial=0.0)
-        free = col <= _FEEDBACK_TOL * max(1.0, float(np.abs(A).max(initial=0.0)))
-        if abs(lam) <= scale:
-            pole = "0"
-        elif abs(lam.imag) > scale:
-            pole = f"{lam.real:.4g}±{abs(lam.imag):.4g}j"
-        else:
-            pole = f"{lam.real:.4g}"
-        return f"pole {pole} from {names[j]}" + (" (not fed back)" if free else "")
-
-    if result.verdict == "stable":
-        slow = result.eigenvalues[0]
-        return f"stable: slowest {where(slow)} (time constant {-1.0 / slow.real:.4g} s)"
-    bad = [lam for lam in result.eigenvalues if lam.real > -scale and lam.imag >= -scale]
-    label = "marginally stable" if result.verdict == "marginal" else "unstable"
-    return f"{label}: " + "; ".join(where(lam) for lam in bad)
 
 
 def loop_linearisation(ml: ModelLoop) -> LinearisationResult:

@@ -19,6 +19,7 @@ a numerically split double integrator at ±1e-9 is not counted).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -41,6 +42,7 @@ __all__ = [
     "finite_gain_margin",
     "gain_margin_json",
     "GAIN_MARGIN_INFINITE",
+    "stability_reason",
 ]
 
 #: Frequencies below this [rad/s] count as static gain in the margin computation: integral
@@ -323,6 +325,60 @@ def stability(model: Any, tol: float = 1e-9, lyapunov: bool = True) -> Stability
     )
 
 
+#: A state "is fed back" unless its column of A is zero to this relative size.
+_FEEDBACK_TOL = 1e-12
+
+
+def _dominant_state(vec: np.ndarray, names: tuple[str, ...]) -> int:
+    return int(np.argmax(np.abs(vec))) if len(names) else 0
+
+
+def stability_reason(A: Any, result: StabilityResult) -> str:
+    """One line saying why *result* has its verdict.
+
+    Stable: the slowest pole and its time constant. Marginal or unstable: every pole on the axis or to its right,
+    each with the state its eigenvector lives on (largest component) and ``(not fed back)``
+    when nothing in the loop depends on that state (its column of A is zero): an
+    uncontrolled integrator such as a motor angle that is not measured.
+
+    Parameters
+    ----------
+    A : array_like
+        The closed-loop state matrix.
+    result : StabilityResult
+        Its :func:`~.stability.stability` (with state names).
+
+    Returns
+    -------
+    str
+    """
+    A = np.asarray(A, dtype=float)
+    names = result.state_names or tuple(f"x{i}" for i in range(A.shape[0]))
+    ev, vecs = np.linalg.eig(A)
+    scale = 1e-9 * max(1.0, float(np.linalg.norm(A, 2)))
+
+    def where(lam: complex) -> str:
+        k = int(np.argmin(np.abs(ev - lam)))
+        j = _dominant_state(vecs[:, k], names)
+        col = np.abs(A[:, j]).max(initial=0.0)
+        free = col <= _FEEDBACK_TOL * max(1.0, float(np.abs(A).max(initial=0.0)))
+        if abs(lam) <= scale:
+            pole = "0"
+        elif abs(lam.imag) > scale:
+            pole = f"{lam.real:.4g}±{abs(lam.imag):.4g}j"
+        else:
+            pole = f"{lam.real:.4g}"
+        return f"pole {pole} from {names[j]}" + (" (not fed back)" if free else "")
+
+    if result.verdict == "stable":
+        slow = result.eigenvalues[0]
+        pole = where(slow).split(" from ")[0]  # a stable mode has no one state to blame
+        return f"stable: slowest {pole} (time constant {-1.0 / slow.real:.4g} s)"
+    bad = [lam for lam in result.eigenvalues if lam.real > -scale and lam.imag >= -scale]
+    label = "marginally stable" if result.verdict == "marginal" else "unstable"
+    return f"{label}: " + "; ".join(where(lam) for lam in bad)
+
+
 def rhp_pole_count(poles: Any, scale: float | None = None, rtol: float = 1e-7) -> int:
     """Number of poles with ``Re p > rtol · scale`` (open right half plane).
 
@@ -396,6 +452,9 @@ class MarginResult:
         Whether the loop closed with unit negative feedback is stable (its poles).
     input, output : str
         Names of the loop's input and output signal.
+    closed_loop_reason : str
+        Why (:func:`stability_reason` of the closed loop, with the loop's state names): an
+        uncontrolled integrator reads ``marginally stable: pole 0 from theta (not fed back)``.
     """
 
     gain_margin: float
@@ -408,6 +467,7 @@ class MarginResult:
     closed_loop_stable: bool
     input: str = ""
     output: str = ""
+    closed_loop_reason: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-dict form.
@@ -429,6 +489,7 @@ class MarginResult:
             "stability_margin": self.stability_margin,
             "open_loop_rhp_poles": self.open_loop_rhp_poles,
             "closed_loop_stable": self.closed_loop_stable,
+            "closed_loop_reason": self.closed_loop_reason,
         }
 
 
@@ -505,4 +566,17 @@ def stability_margins(
         ),
         input=str(iname),
         output=str(oname),
+        closed_loop_reason=_closed_reason(loop, closed.A),
     )
+
+
+def _closed_reason(loop: Any, A: np.ndarray) -> str:
+    """:func:`stability_reason` of the closed loop with the loop's state names (python-control
+    drops them on indexing and feedback; the states are the same, in the same order)."""
+    if A.size == 0:
+        return ""
+    st = stability(A, lyapunov=False)
+    labels = tuple(getattr(loop, "state_labels", ()) or ())
+    if len(labels) == A.shape[0]:
+        st = dataclasses.replace(st, state_names=labels)
+    return stability_reason(A, st)

@@ -173,3 +173,24 @@ def test_package_exports_and_bode_takes_a_margin_result():
     fig = bode_figure({"L": L}, margins={"L": m})
     texts = [t.get_text() for ax in fig.axes for t in ax.texts]
     assert any(t.startswith(f"PM {m.phase_margin_deg:.1f}") for t in texts)
+
+
+def test_stability_margins_says_why_the_closed_loop_is_not_stable():
+    """The DC motor's speed loop cut at V: closed, its angle is an integrator no loop corrects."""
+    ml = _loop("motor", MOTOR_SPEED)
+    lin = linearise_function(
+        ml.loop.cut,
+        {"x": ml.x0, "u_p": [0.0], "u": ml.u0, "p": ml.p0},
+        states="x",
+        inputs=("u_p",),
+        outputs="u_c",
+        derivative="xdot",
+        state_names=ml.loop.states,
+    )
+    from dmeda_ctrl.analysis import stability_margins
+
+    L = control.ss(lin.A, lin.B, -lin.C, -lin.D, states=list(lin.state_names))
+    m = stability_margins(L)
+    assert m.closed_loop_stable is False
+    assert m.closed_loop_reason == "marginally stable: pole 0 from theta (not fed back)"
+    assert m.to_dict()["closed_loop_reason"] == m.closed_loop_reason
