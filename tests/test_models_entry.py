@@ -192,3 +192,12 @@ def test_model_config_file(tmp_path):
     bad.write_text('[controller]\nkind = "pid"\n')
     with pytest.raises(ModelError, match="controller kind must be 'adrc', got 'pid'"):
         load_model_config(bad)
+
+
+def test_a_time_varying_ode_and_a_broken_loop_are_refused():
+    with pytest.raises(ModelError, match=r"time-varying ode\(t, x, u, p\) has no operating point"):
+        resolve_model(
+            _ref("time_varying"), controller=ControllerSpec(output="y", b0=1.0, controller_bandwidth=1.0)
+        )
+    with pytest.raises(ModelError, match=r"broken_loop\(\): the loop's 'cut' must be a casadi.Function"):
+        resolve_model(_ref("broken_loop"))
