@@ -144,13 +144,21 @@ def model(ctx: BenchContext) -> ExperimentResult:
                 "case": name,
                 "states": case["states"],
                 "verdict": case["verdict"],
-                "poles vs python-control": f"{case['poles_rel_diff']:.2e}",
-                "margins vs python-control": f"{case['margins_rel_diff']:.2e}",
-                "A, B vs central differences": f"{case['fd_rel_diff']:.2e}",
+                "target: poles, margins vs python-control": f"<= {POLE_MARGIN_RTOL:g}",
+                "target: A, B vs central differences": f"<= {FD_RTOL:g}",
                 "targets": "met" if ok else "NOT met",
             }
         )
-        timing.append({"case": name, "analyse_seconds": case["analyse_seconds"]})
+        # rounding-level differences may change in the last digits between runs: a *_timing table
+        timing.append(
+            {
+                "case": name,
+                "poles_rel_diff": case["poles_rel_diff"],
+                "margins_rel_diff": case["margins_rel_diff"],
+                "fd_rel_diff": case["fd_rel_diff"],
+                "analyse_seconds": case["analyse_seconds"],
+            }
+        )
     rows.append(
         {
             "case": "robot: --model robot JSON == dedicated path",
@@ -169,7 +177,12 @@ def model(ctx: BenchContext) -> ExperimentResult:
                 f"same linearisation; A, B <= {FD_RTOL:g} relative to central differences; the robot's "
                 "JSON identical through --model robot.",
             ),
-            Table("model_timing", "analyse_model_loop wall time", timing, timing=True),
+            Table(
+                "model_timing",
+                "Measured differences (rounding level) and analyse_model_loop wall time",
+                timing,
+                timing=True,
+            ),
         ],
         data=data,
     )
