@@ -19,6 +19,7 @@ a numerically split double integrator at ±1e-9 is not counted).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -38,12 +39,54 @@ __all__ = [
     "stability_margins",
     "delay_margin",
     "rhp_pole_count",
+    "finite_gain_margin",
+    "gain_margin_json",
+    "GAIN_MARGIN_INFINITE",
+    "stability_reason",
 ]
 
 #: Frequencies below this [rad/s] count as static gain in the margin computation: integral
 #: action makes L ~ K/s² at low frequency (phase → −180° as ω → 0), which would otherwise be
 #: reported as a spurious phase crossover at ω ≈ 0.
 MARGIN_EPSW = 1e-3
+
+#: Gain margins above this factor are infinite: ``|L(jω_pc)| <= 1e-12`` at a "phase
+#: crossover" is below the relative rounding of the frequency response (a loop whose phase
+#: only tends to −180°, such as a P-controlled mass-spring-damper, is reported by
+#: python-control with a spurious crossing and a margin of ~1e15).
+GAIN_MARGIN_INFINITE = 1e12
+
+
+def finite_gain_margin(gm: float) -> float:
+    """*gm*, or ``inf`` above :data:`GAIN_MARGIN_INFINITE` (no genuine phase crossover).
+
+    Parameters
+    ----------
+    gm : float
+        A gain margin (factor).
+
+    Returns
+    -------
+    float
+    """
+    gm = float(gm)
+    return math.inf if gm > GAIN_MARGIN_INFINITE else gm
+
+
+def gain_margin_json(gm: float) -> float | None:
+    """A gain margin for JSON: the number, or ``None`` (``null``) for infinity.
+
+    Parameters
+    ----------
+    gm : float
+        A gain margin (factor).
+
+    Returns
+    -------
+    float or None
+    """
+    gm = finite_gain_margin(gm)
+    return None if math.isinf(gm) else gm
 
 
 def state_matrix(model: Any) -> np.ndarray:
@@ -282,6 +325,60 @@ def stability(model: Any, tol: float = 1e-9, lyapunov: bool = True) -> Stability
     )
 
 
+#: A state "is fed back" unless its column of A is zero to this relative size.
+_FEEDBACK_TOL = 1e-12
+
+
+def _dominant_state(vec: np.ndarray, names: tuple[str, ...]) -> int:
+    return int(np.argmax(np.abs(vec))) if len(names) else 0
+
+
+def stability_reason(A: Any, result: StabilityResult) -> str:
+    """One line saying why *result* has its verdict.
+
+    Stable: the slowest pole and its time constant. Marginal or unstable: every pole on the axis or to its right,
+    each with the state its eigenvector lives on (largest component) and ``(not fed back)``
+    when nothing in the loop depends on that state (its column of A is zero): an
+    uncontrolled integrator such as a motor angle that is not measured.
+
+    Parameters
+    ----------
+    A : array_like
+        The closed-loop state matrix.
+    result : StabilityResult
+        Its :func:`~.stability.stability` (with state names).
+
+    Returns
+    -------
+    str
+    """
+    A = np.asarray(A, dtype=float)
+    names = result.state_names or tuple(f"x{i}" for i in range(A.shape[0]))
+    ev, vecs = np.linalg.eig(A)
+    scale = 1e-9 * max(1.0, float(np.linalg.norm(A, 2)))
+
+    def where(lam: complex) -> str:
+        k = int(np.argmin(np.abs(ev - lam)))
+        j = _dominant_state(vecs[:, k], names)
+        col = np.abs(A[:, j]).max(initial=0.0)
+        free = col <= _FEEDBACK_TOL * max(1.0, float(np.abs(A).max(initial=0.0)))
+        if abs(lam) <= scale:
+            pole = "0"
+        elif abs(lam.imag) > scale:
+            pole = f"{lam.real:.4g}±{abs(lam.imag):.4g}j"
+        else:
+            pole = f"{lam.real:.4g}"
+        return f"pole {pole} from {names[j]}" + (" (not fed back)" if free else "")
+
+    if result.verdict == "stable":
+        slow = result.eigenvalues[0]
+        pole = where(slow).split(" from ")[0]  # a stable mode has no one state to blame
+        return f"stable: slowest {pole} (time constant {-1.0 / slow.real:.4g} s)"
+    bad = [lam for lam in result.eigenvalues if lam.real > -scale and lam.imag >= -scale]
+    label = "marginally stable" if result.verdict == "marginal" else "unstable"
+    return f"{label}: " + "; ".join(where(lam) for lam in bad)
+
+
 def rhp_pole_count(poles: Any, scale: float | None = None, rtol: float = 1e-7) -> int:
     """Number of poles with ``Re p > rtol · scale`` (open right half plane).
 
@@ -338,7 +435,8 @@ class MarginResult:
     Attributes
     ----------
     gain_margin : float
-        Factor (``inf`` if the phase never crosses −180° above ``epsw``).
+        Factor (``inf`` if the phase never crosses −180° above ``epsw``, or crosses where
+        the gain margin exceeds :data:`GAIN_MARGIN_INFINITE`; ``null`` in :meth:`to_dict`).
     phase_margin_deg : float
         Phase margin [deg] (``inf`` without a gain crossover).
     gain_crossover_rad_s, phase_crossover_rad_s : float
@@ -354,6 +452,9 @@ class MarginResult:
         Whether the loop closed with unit negative feedback is stable (its poles).
     input, output : str
         Names of the loop's input and output signal.
+    closed_loop_reason : str
+        Why (:func:`stability_reason` of the closed loop, with the loop's state names): an
+        uncontrolled integrator reads ``marginally stable: pole 0 from theta (not fed back)``.
     """
 
     gain_margin: float
@@ -366,6 +467,7 @@ class MarginResult:
     closed_loop_stable: bool
     input: str = ""
     output: str = ""
+    closed_loop_reason: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-dict form.
@@ -378,7 +480,7 @@ class MarginResult:
         return {
             "input": self.input,
             "output": self.output,
-            "gain_margin": gm,
+            "gain_margin": gain_margin_json(gm),
             "gain_margin_db": 20 * math.log10(gm) if np.isfinite(gm) and gm > 0 else None,
             "phase_margin_deg": self.phase_margin_deg,
             "gain_crossover_rad_s": self.gain_crossover_rad_s,
@@ -387,6 +489,7 @@ class MarginResult:
             "stability_margin": self.stability_margin,
             "open_loop_rhp_poles": self.open_loop_rhp_poles,
             "closed_loop_stable": self.closed_loop_stable,
+            "closed_loop_reason": self.closed_loop_reason,
         }
 
 
@@ -448,8 +551,10 @@ def stability_margins(
     closed = control.feedback(ss, 1)
     cl_poles = np.linalg.eigvals(closed.A) if closed.A.size else np.zeros(0)
     scale = max(1.0, float(np.abs(cl_poles).max(initial=0.0)))
+    if math.isinf(finite_gain_margin(gm)):
+        gm, wpc = math.inf, math.nan  # no genuine phase crossover
     return MarginResult(
-        gain_margin=float(gm),
+        gain_margin=gm,
         phase_margin_deg=float(pm),
         gain_crossover_rad_s=float(wgc),
         phase_crossover_rad_s=float(wpc),
@@ -461,4 +566,17 @@ def stability_margins(
         ),
         input=str(iname),
         output=str(oname),
+        closed_loop_reason=_closed_reason(loop, closed.A),
     )
+
+
+def _closed_reason(loop: Any, A: np.ndarray) -> str:
+    """:func:`stability_reason` of the closed loop with the loop's state names (python-control
+    drops them on indexing and feedback; the states are the same, in the same order)."""
+    if A.size == 0:
+        return ""
+    st = stability(A, lyapunov=False)
+    labels = tuple(getattr(loop, "state_labels", ()) or ())
+    if len(labels) == A.shape[0]:
+        st = dataclasses.replace(st, state_names=labels)
+    return stability_reason(A, st)

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import math
 
-from examples import cartpole, discrete_drive, fmu_cosim, observer_study, plan_and_track, two_link_arm
+from examples import (
+    cartpole,
+    dc_motor,
+    discrete_drive,
+    fmu_cosim,
+    observer_study,
+    plan_and_track,
+    two_link_arm,
+)
 
 
 def test_plan_and_track(tmp_path):
@@ -70,3 +78,9 @@ def test_discrete_drive(tmp_path):
     assert out["verification"]["bitwise"] and out["verification"]["steps"] == 10_000
     assert abs(out["final_angle_rad"] - 1.0) < 1e-4 and out["max_current_a"] == 2.0
     assert (tmp_path / "drive-c" / "drive.c").is_file() and (tmp_path / "drive.json").is_file()
+
+
+def test_dc_motor(tmp_path):
+    out = dc_motor.main(tmp_path)
+    assert out["speed"]["reason"] == "marginally stable: pole 0 from theta (not fed back)"
+    assert out["angle"]["stable"] is True and (tmp_path / "summary.json").is_file()

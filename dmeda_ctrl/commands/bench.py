@@ -39,6 +39,7 @@ CHOICES = (
     "planning",
     "fmu",
     "codegen",
+    "model",
 )
 
 __all__ = ["HELP", "CHOICES", "add_arguments", "run"]
