@@ -13,6 +13,7 @@ whole table runs in seconds.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
@@ -120,7 +121,34 @@ def _user_folder(t: Path) -> None:
     (t / "out" / "thesis.tex").write_text("precious")
 
 
+def _marker(files: dict[str, str]) -> str:
+    """A marker as dmeda writes it, recording *files* (name -> the content dmeda wrote)."""
+    recorded = {
+        name: {"bytes": len(text.encode()), "sha256": hashlib.sha256(text.encode()).hexdigest()}
+        for name, text in files.items()
+    }
+    return json.dumps({"command": "dmeda demo", "files": recorded, "folders": []})
+
+
 def _dmeda_folder(t: Path) -> None:
+    (t / "out").mkdir()
+    (t / "out" / "summary.json").write_text("{}")
+    (t / "out" / OUTPUT_MARKER).write_text(_marker({"summary.json": "{}"}))
+
+
+def _dmeda_folder_edited(t: Path) -> None:
+    _dmeda_folder(t)
+    (t / "out" / "summary.json").write_text('{"notes": "the user\'s"}')
+
+
+def _copied_marker(t: Path) -> None:
+    """The user's folder with a file named like dmeda's and a marker copied from dmeda output."""
+    (t / "out").mkdir()
+    (t / "out" / "summary.json").write_text('{"mine": true}')
+    (t / "out" / OUTPUT_MARKER).write_text(_marker({"summary.json": "{}"}))
+
+
+def _legacy_dmeda_folder(t: Path) -> None:
     (t / "out").mkdir()
     (t / "out" / "summary.json").write_text("{}")
     (t / "out" / OUTPUT_MARKER).write_text('{"command": "dmeda demo", "files": ["summary.json"]}')
@@ -152,6 +180,9 @@ SETUPS: dict[str, Callable[[Path], None]] = {
     "user": _user_folder,
     "dmeda": _dmeda_folder,
     "dmeda+user": _dmeda_folder_with_user_file,
+    "dmeda edited": _dmeda_folder_edited,
+    "copied marker": _copied_marker,
+    "legacy": _legacy_dmeda_folder,
     "file": _existing_file,
     "symlink": _symlink,
     "sub": _subfolder,
@@ -188,6 +219,11 @@ _FOLDER_CASES = [
     ("user", "out", "--force", "not written by dmeda"),
     ("dmeda", "out", "", "pass --force"),
     ("dmeda+user", "out", "--force", "files dmeda did not write (notes.txt)"),
+    ("dmeda edited", "out", "--force", "'summary.json' was changed since dmeda wrote it"),
+    ("copied marker", "out", "--force", "'summary.json' was changed since dmeda wrote it"),
+    ("legacy", "out", "--force", "earlier dmeda version that did not record what it wrote"),
+    (None, "a" * 300, "", "File name too long"),
+    (None, "/".join(["b" * 200] * 30), "--force", "File name too long"),
     ("file", "out", "", "exists and is not a folder"),
     ("file", "out/sub", "--force", "is not a folder"),
     ("symlink", "out", "--force", "symbolic link"),

@@ -3,8 +3,10 @@ temporaries and the JSON conventions of :mod:`dmeda_ctrl.io`."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -100,8 +102,104 @@ def test_output_directory_writes_marker_with_file_list(tmp_path):
     out = _dmeda_folder(tmp_path / "out")
     marker = json.loads((out / OUTPUT_MARKER).read_text())
     assert marker["command"] == "dmeda test" and marker["schema"] == JSON_SCHEMA
-    assert marker["files"] == ["a.txt", "sub", "sub/b.txt"]
+    sha = {name: hashlib.sha256(name.encode()).hexdigest() for name in ("a", "b")}
+    assert marker["files"] == {
+        "a.txt": {"bytes": 1, "sha256": sha["a"]},
+        "sub/b.txt": {"bytes": 1, "sha256": sha["b"]},
+    }
+    assert marker["folders"] == ["sub"]
     assert _names(tmp_path) == ["out"]
+
+
+def test_output_edited_since_is_not_replaced(tmp_path):
+    """A file dmeda wrote and the user changed since (same size or not) is named and kept."""
+    out = _dmeda_folder(tmp_path / "out")
+    for edit in ("A", "a with the user's notes"):
+        (out / "sub" / "b.txt").write_text(edit)
+        with pytest.raises(OutputPathError, match=r"'sub/b.txt' was changed since dmeda wrote it"):
+            check_output_directory(out, force=True)
+        with pytest.raises(OutputPathError), output_directory(out, "dmeda test", force=True):
+            pytest.fail("the block must not run")
+        assert (out / "sub" / "b.txt").read_text() == edit
+    (out / "sub" / "b.txt").write_text("b")  # put back as dmeda wrote it: replaceable again
+    assert check_output_directory(out, force=True) == out.resolve()
+
+
+def test_output_file_deleted_by_the_user_is_replaceable(tmp_path):
+    out = _dmeda_folder(tmp_path / "out")
+    (out / "a.txt").unlink()
+    assert check_output_directory(out, force=True) == out.resolve()
+
+
+def test_recorded_folder_turned_into_a_file_is_refused(tmp_path):
+    out = _dmeda_folder(tmp_path / "out")
+    shutil.rmtree(out / "sub")
+    (out / "sub").write_text("the user's file, named like dmeda's folder")
+    with pytest.raises(OutputPathError, match="'sub' is no longer the folder dmeda wrote"):
+        check_output_directory(out, force=True)
+
+
+def test_recorded_file_turned_into_a_link_is_refused(tmp_path):
+    out = _dmeda_folder(tmp_path / "out")
+    (tmp_path / "elsewhere.txt").write_text("a")  # same content, but not the file dmeda wrote
+    (out / "a.txt").unlink()
+    (out / "a.txt").symlink_to(tmp_path / "elsewhere.txt")
+    with pytest.raises(OutputPathError, match="'a.txt' was changed"):
+        check_output_directory(out, force=True)
+
+
+def test_marker_copied_along_does_not_make_user_files_deletable(tmp_path):
+    """The user copies dmeda's marker into their own folder: same names, other contents."""
+    out = _dmeda_folder(tmp_path / "out")
+    mine = tmp_path / "mine"
+    (mine / "sub").mkdir(parents=True)
+    (mine / "a.txt").write_text("my own a")
+    (mine / "sub" / "b.txt").write_text("my own b")
+    shutil.copy(out / OUTPUT_MARKER, mine / OUTPUT_MARKER)
+    with pytest.raises(OutputPathError, match="'a.txt' was changed since dmeda wrote it"):
+        check_output_directory(mine, force=True)
+    assert (mine / "a.txt").read_text() == "my own a"
+
+
+def test_marker_of_an_earlier_version_names_only_is_refused(tmp_path):
+    """Names alone cannot prove the files unchanged: refuse, saying how to proceed."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text("{}")
+    (out / OUTPUT_MARKER).write_text('{"command": "dmeda demo", "files": ["summary.json"]}')
+    for force in (False, True):
+        with pytest.raises(
+            OutputPathError, match="earlier dmeda version.*move or delete the folder yourself"
+        ):
+            check_output_directory(out, force=force)
+    assert (out / "summary.json").read_text() == "{}"
+
+
+@pytest.mark.parametrize(
+    "files",
+    [
+        {"a.txt": {"bytes": 1}},
+        {"a.txt": {"bytes": -1, "sha256": "0" * 64}},
+        {"a.txt": {"bytes": 1.0, "sha256": "0" * 64}},
+        {"a.txt": {"bytes": 1, "sha256": "xyz"}},
+        {"a.txt": "a"},
+        ["a.txt", 3],
+    ],
+)
+def test_malformed_file_records_are_no_marker(tmp_path, files):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "a.txt").write_text("a")
+    (out / OUTPUT_MARKER).write_text(json.dumps({"command": "dmeda test", "files": files}))
+    with pytest.raises(OutputPathError, match="not written by dmeda"):
+        check_output_directory(out, force=True)
+
+
+@pytest.mark.parametrize("name", ["a" * 300, "/".join(["b" * 200] * 30)])
+def test_output_folder_name_too_long_is_a_plain_refusal(tmp_path, monkeypatch, name):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(OutputPathError, match="File name too long"):
+        check_output_directory(name)
 
 
 def test_missing_and_empty_folders_are_written(tmp_path):

@@ -1,23 +1,29 @@
 """Output folders: the one rule of what may be written or replaced, and the atomic folder swap.
 
-A missing or empty folder is written; a folder holding :data:`OUTPUT_MARKER` whose content
-is exactly the list of files the marker records is earlier dmeda output and is replaced
-with ``force`` only; anything else — a folder with files dmeda did not write, the current
-folder or one of its parents, the home folder, ``/``, an existing file, a symbolic link —
-is refused, even with ``force``.  The folder is built in a temporary sibling and renamed
-as a whole.
+A missing or empty folder is written.  A folder holding :data:`OUTPUT_MARKER` is earlier
+dmeda output; the marker records the size and SHA-256 of every file dmeda wrote there, and
+the folder is replaced with ``force`` only when it holds nothing else and every recorded
+file is unchanged (a file the user edited since, or a same-named file under a marker copied
+along, is named in the refusal).  A marker of an earlier version that recorded names only
+cannot prove the files unchanged: such a folder is refused, with the advice to move it away.
+Anything else — a folder with files dmeda did not write, the current folder or one of its
+parents, the home folder, ``/``, an existing file, a symbolic link — is refused, even with
+``force``.  The folder is built in a temporary sibling and renamed as a whole.
 """
 
 from __future__ import annotations
 
 import contextlib
 import datetime
+import hashlib
 import json
 import os
+import re
 import shutil
 import stat
 import tempfile
 from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -50,8 +56,44 @@ OUTPUT_MARKER = ".dmeda-output.json"
 _PathLike = str | os.PathLike[str]
 
 
-def _marker_files(folder: Path) -> set[str] | None:
-    """The files the marker of *folder* says dmeda wrote, or None if it holds no valid marker."""
+@dataclass(frozen=True)
+class _Record:
+    """What a marker records: ``files`` (path -> (bytes, sha256)) and ``folders``; ``legacy``
+    for a marker of an earlier version that lists names only (nothing provable)."""
+
+    files: Mapping[str, tuple[int, str]]
+    folders: frozenset[str]
+    legacy: bool = False
+
+
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+
+
+def _file_record(entry: Any) -> tuple[int, str] | None:
+    if not isinstance(entry, dict):
+        return None
+    size, digest = entry.get("bytes"), entry.get("sha256")
+    if type(size) is not int or size < 0 or not isinstance(digest, str) or not _SHA256.fullmatch(digest):
+        return None
+    return size, digest
+
+
+def _parse_record(data: Any) -> _Record | None:
+    files, folders = data.get("files"), data.get("folders", [])
+    if isinstance(files, list) and all(isinstance(f, str) for f in files):
+        return _Record({}, frozenset(files), legacy=True)
+    if not isinstance(files, dict) or not isinstance(folders, list):
+        return None
+    if not all(isinstance(f, str) for f in folders):
+        return None
+    recorded = {name: _file_record(entry) for name, entry in files.items()}
+    if any(r is None for r in recorded.values()):
+        return None
+    return _Record({k: v for k, v in recorded.items() if v is not None}, frozenset(folders))
+
+
+def _marker_record(folder: Path) -> _Record | None:
+    """What the marker of *folder* says dmeda wrote, or None if it holds no valid marker."""
     marker = folder / OUTPUT_MARKER
     try:
         info = os.lstat(marker)
@@ -65,10 +107,34 @@ def _marker_files(folder: Path) -> set[str] | None:
         return None
     if not isinstance(data, dict) or not str(data.get("command", "")).startswith("dmeda"):
         return None
-    files = data.get("files")
-    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
-        return None
-    return set(files)
+    return _parse_record(data)
+
+
+def _sha256(path: Path) -> str:
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
+def _unchanged(path: Path, recorded: tuple[int, str]) -> bool:
+    """True if *path* is still the regular file of the recorded size and SHA-256."""
+    try:
+        info = os.lstat(path)
+        return stat.S_ISREG(info.st_mode) and info.st_size == recorded[0] and _sha256(path) == recorded[1]
+    except OSError:
+        return False
+
+
+def _record_folder(folder: Path) -> dict[str, Any]:
+    """The marker's ``files`` (path -> bytes, sha256) and ``folders`` of what *folder* holds."""
+    files: dict[str, dict[str, Any]] = {}
+    folders: list[str] = []
+    for entry in _listing(folder):
+        path = folder / entry
+        if path.is_dir() and not path.is_symlink():
+            folders.append(entry)
+        else:
+            files[entry] = {"bytes": os.lstat(path).st_size, "sha256": _sha256(path)}
+    return {"files": files, "folders": folders}
 
 
 #: Entries of an earlier output folder :func:`check_output_directory` lists before it gives
@@ -97,8 +163,10 @@ def check_output_directory(path: _PathLike, force: bool = False) -> Path:
     """Refuse an output folder the toolbox may not write; return its resolved path.
 
     The rule: a missing or empty folder is written; a folder holding :data:`OUTPUT_MARKER`
-    (earlier dmeda output) whose content is exactly what dmeda wrote is replaced only with
-    *force*; anything else — a non-empty folder without the marker or with files dmeda did
+    (earlier dmeda output) that holds nothing but what dmeda wrote, each file unchanged
+    (same size and SHA-256 as recorded), is replaced only with *force*; a marker of an
+    earlier version that recorded names only is refused (its files cannot be proven
+    unchanged); anything else — a non-empty folder without the marker or with files dmeda did
     not write, the current folder or one of its ancestors, the home folder, ``/``, an
     existing file, a symbolic link, a path below a file — is refused, with or without *force*.
     A folder of more than :data:`MAX_CHECKED_ENTRIES` (100 000) entries is refused without
@@ -123,6 +191,13 @@ def check_output_directory(path: _PathLike, force: bool = False) -> Path:
     name = os.fspath(path)
     if not name.strip():
         raise OutputPathError("output folder: empty name")
+    try:
+        return _check_output_directory(name, force)
+    except OSError as exc:  # a name too long, a loop of links...: a wrong path, said plainly
+        raise OutputPathError(f"output folder {name!r}: {exc.strerror or exc}") from None
+
+
+def _check_output_directory(name: str, force: bool) -> Path:
     if os.path.islink(name):
         raise OutputPathError(f"output folder {name!r} is a symbolic link; give the folder itself")
     target = Path(name).expanduser().resolve()
@@ -151,8 +226,8 @@ def check_output_directory(path: _PathLike, force: bool = False) -> Path:
 
 
 def _check_replaceable(target: Path, name: str, force: bool) -> None:
-    written = _marker_files(target)
-    if written is None:
+    record = _marker_record(target)
+    if record is None:
         raise OutputPathError(
             f"output folder {name!r} is not empty and was not written by dmeda; choose a new or empty folder"
         )
@@ -162,16 +237,40 @@ def _check_replaceable(target: Path, name: str, force: bool) -> None:
             f"output folder {name!r} holds more than {MAX_CHECKED_ENTRIES:,} entries, "
             "more than dmeda checks; choose a new folder"
         )
-    extra = sorted(entries - written - {OUTPUT_MARKER})
+    extra = sorted(entries - set(record.files) - record.folders - {OUTPUT_MARKER})
     if extra:
         shown = ", ".join(extra[:3]) + (", ..." if len(extra) > 3 else "")
         raise OutputPathError(
             f"output folder {name!r} holds files dmeda did not write ({shown}); choose a new folder"
         )
+    if record.legacy:
+        raise OutputPathError(
+            f"output folder {name!r} holds output of an earlier dmeda version that did not record "
+            "what it wrote, so dmeda cannot tell whether you changed it; move or delete the "
+            "folder yourself, or choose a new folder"
+        )
+    _check_unchanged(target, name, record)
     if not force:
         raise OutputPathError(
             f"output folder {name!r} holds earlier dmeda output; pass --force to replace it"
         )
+
+
+def _check_unchanged(target: Path, name: str, record: _Record) -> None:
+    """Refuse when a recorded folder is no longer a folder or a recorded file was changed."""
+    for folder in sorted(record.folders):
+        path = target / folder
+        if os.path.lexists(path) and (path.is_symlink() or not path.is_dir()):
+            raise OutputPathError(
+                f"output folder {name!r}: {folder!r} is no longer the folder dmeda wrote; choose a new folder"
+            )
+    for entry in sorted(record.files):
+        path = target / entry
+        if os.path.lexists(path) and not _unchanged(path, record.files[entry]):
+            raise OutputPathError(
+                f"output folder {name!r}: {entry!r} was changed since dmeda wrote it; "
+                "move it away or choose a new folder"
+            )
 
 
 @contextlib.contextmanager
@@ -182,7 +281,8 @@ def output_directory(
 
     :func:`check_output_directory` decides whether *path* may be written, before any work
     and again just before the folder is replaced.  The folder receives
-    :data:`OUTPUT_MARKER` (command, version, time, the list of files, *meta*).  If the block
+    :data:`OUTPUT_MARKER` (command, version, time, *meta*, the size and SHA-256 of every
+    file written and the folders).  If the block
     raises, the temporary folder is deleted and *path* is untouched.
 
     Parameters
@@ -210,7 +310,7 @@ def output_directory(
             "schema": JSON_SCHEMA,
             "time": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             **dict(meta or {}),
-            "files": _listing(tmp),
+            **_record_folder(tmp),
         }
         atomic_write_text(tmp / OUTPUT_MARKER, dumps_json(marker, indent=2) + "\n")
 
