@@ -25,6 +25,9 @@ Conventions, enforced here for every command:
 * Numeric options use the argument types below, whose messages name the option
   (``argument --seed: expected non-negative integer, got '-1'``); values that look like
   negative numbers (``--start -1,0``) are values, not options.
+* A warning is one line ``dmeda CMD: warning: ...`` on stderr, without the file and line of
+  the toolbox's code that raised it, each text once; a failed C compilation (which makes
+  every compiled function fall back) is said once (:class:`~dmeda_ctrl.errors.CompilerWarning`).
 * Temporaries of killed runs are cleaned by the next run (:func:`dmeda_ctrl.io.clean_stale_fmu_folders`,
   :func:`dmeda_ctrl.io.clean_stale_temporaries`).
 """
@@ -39,12 +42,13 @@ import signal
 import sys
 import threading
 import traceback
+import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from types import FrameType, ModuleType
 from typing import Any, NoReturn
 
 from ._version import __version__
-from .errors import DmedaError, is_input_error
+from .errors import CompilerWarning, DmedaError, is_input_error
 from .io import JSON_SCHEMA, OutputFiles, clean_stale_fmu_folders, dumps_json, versions
 from .registry import Registry
 
@@ -430,9 +434,37 @@ def info(args: argparse.Namespace, message: str) -> None:
 
 def _one_line(exc: BaseException) -> str:
     msg = str(exc).strip() or type(exc).__name__
-    if isinstance(exc, (FileNotFoundError, PermissionError, IsADirectoryError)) and exc.filename:
-        msg = f"{exc.strerror or type(exc).__name__}: {exc.filename}"
+    if isinstance(exc, OSError) and exc.filename and not isinstance(exc, DmedaError):
+        msg = f"{exc.strerror or type(exc).__name__}: {exc.filename}"  # no "[Errno N]"
     return " ".join(msg.split())
+
+
+def _warning_text(message: Warning | str) -> tuple[str, str]:
+    """(key, text) of a warning: one key for every compiler failure of a run."""
+    if isinstance(message, CompilerWarning):
+        reason = " ".join(message.reason.split())
+        return (
+            "compiler",
+            f"compiled code unavailable ({reason}); running slower without it (set CC to a working C compiler)",
+        )
+    text = " ".join(str(message).split())
+    return text, text
+
+
+@contextlib.contextmanager
+def _plain_warnings(prog: str) -> Iterator[None]:
+    """Within the block, each distinct warning is one line ``prog: warning: ...`` on stderr."""
+    shown: set[str] = set()
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int, *_: Any) -> None:
+        key, text = _warning_text(message)
+        if key not in shown:
+            shown.add(key)
+            sys.stderr.write(f"{prog}: warning: {text}\n")
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        yield
 
 
 @contextlib.contextmanager
@@ -483,7 +515,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     verbose = bool(getattr(args, "verbose", False))
     prog = f"dmeda {args.command}"
-    with _sigterm_as_interrupt():
+    with _sigterm_as_interrupt(), _plain_warnings(prog):
         try:
             clean_stale_fmu_folders()
             return _run(args)

@@ -8,6 +8,8 @@ mean *a computation failed* subclass :class:`RuntimeError` (exit status 1).
 
 from __future__ import annotations
 
+import errno as _errno
+
 __all__ = [
     "DmedaError",
     "ConfigError",
@@ -24,6 +26,7 @@ __all__ = [
     "FMUError",
     "FMUInputError",
     "BenchmarkError",
+    "CompilerWarning",
     "is_input_error",
 ]
 
@@ -113,6 +116,23 @@ class BenchmarkError(DmedaError, RuntimeError):
     """A benchmark experiment could not be run."""
 
 
+class CompilerWarning(RuntimeWarning):
+    """Generated C code could not be compiled or loaded; a slower path runs instead.
+
+    The command line reports the first one of a run as one line naming *reason* (one broken
+    compiler makes every compiled function fall back; it is said once).
+
+    Attributes
+    ----------
+    reason : str
+        Why: the compiler's first error line, ``"no C compiler found"``...
+    """
+
+    def __init__(self, message: str, reason: str = "") -> None:
+        super().__init__(message)
+        self.reason = reason or message
+
+
 def is_input_error(exc: BaseException) -> bool:
     """Return True when *exc* signals bad user input (CLI exit status 2).
 
@@ -124,8 +144,14 @@ def is_input_error(exc: BaseException) -> bool:
     Returns
     -------
     bool
-        ``ValueError`` (every typed input error) and the file errors that mean a wrong path.
+        ``ValueError`` (every typed input error) and the file errors that mean a wrong path
+        (including a name too long for the file system, or a loop of symbolic links).
     """
+    if isinstance(exc, OSError) and exc.errno in _PATH_ERRNOS:
+        return True
     return isinstance(
         exc, (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError)
     )
+
+
+_PATH_ERRNOS = frozenset({_errno.ENAMETOOLONG, _errno.ELOOP})

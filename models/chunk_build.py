@@ -17,6 +17,8 @@ from types import SimpleNamespace
 
 import casadi as ca
 
+from dmeda_ctrl.errors import CompilerWarning
+
 from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
 from .compiled import compile_cached, compile_source
 from .integrators import rk4_expr, rk4_step
@@ -244,14 +246,19 @@ def _native_chunk(
     found = compile_source("sim_native", f"native|{DRIVER_DIGEST}|{recipe}", code, NATIVE_FLAGS, folder)
     if isinstance(found, str):
         if found != "no C compiler found":  # the CasADi chunk's fallback warns about that one
-            warnings.warn(f"native chunk: {found}; using the CasADi chunk", RuntimeWarning, stacklevel=4)
+            warnings.warn(
+                CompilerWarning(f"native chunk: {found}; using the CasADi chunk", found), stacklevel=4
+            )
         return None
     n_x = loop.n_core + loop.delay_width * n_shift if n_shift else loop.n_states
     try:
         return load_chunk(found[0], n_x, int(loop.p0.size), groups, n_record, m)
     except OSError as exc:
         warnings.warn(
-            f"native chunk: cannot load ({exc}); using the CasADi chunk", RuntimeWarning, stacklevel=4
+            CompilerWarning(
+                f"native chunk: cannot load ({exc}); using the CasADi chunk", f"cannot load ({exc})"
+            ),
+            stacklevel=4,
         )
         return None
 

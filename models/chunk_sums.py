@@ -24,6 +24,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from dmeda_ctrl.errors import CompilerWarning
+
 from .compiled import compile_source
 
 __all__ = ["SUMS", "numpy_sums", "native_sums", "sums_kernel"]
@@ -158,13 +160,18 @@ def _load() -> Callable[..., int] | None:
     found = compile_source("chunk_sums", f"chunk_sums|{SUMS_DIGEST}", lambda: _SOURCE, SUMS_FLAGS)
     if isinstance(found, str):
         if found != "no C compiler found":
-            warnings.warn(f"chunk sums: {found}; the metrics run in NumPy", RuntimeWarning, stacklevel=4)
+            warnings.warn(
+                CompilerWarning(f"chunk sums: {found}; the metrics run in NumPy", found), stacklevel=4
+            )
         return None
     try:
         fun = ctypes.CDLL(str(found[0])).dmeda_chunk_sums
     except OSError as exc:
         warnings.warn(
-            f"chunk sums: cannot load ({exc}); the metrics run in NumPy", RuntimeWarning, stacklevel=4
+            CompilerWarning(
+                f"chunk sums: cannot load ({exc}); the metrics run in NumPy", f"cannot load ({exc})"
+            ),
+            stacklevel=4,
         )
         return None
     fun.restype = ctypes.c_int

@@ -39,7 +39,7 @@ from pathlib import Path
 import casadi as ca
 
 from dmeda_ctrl import cache
-from dmeda_ctrl.errors import ModelError
+from dmeda_ctrl.errors import CompilerWarning, ModelError
 
 __all__ = [
     "CompiledFunction",
@@ -100,7 +100,8 @@ def _compiler() -> str | None:
 
 def _fallback(f: ca.Function, reason: str, start: float) -> CompiledFunction:
     warnings.warn(
-        f"{f.name()}: {reason}; running in the CasADi virtual machine (slower)", RuntimeWarning, stacklevel=3
+        CompilerWarning(f"{f.name()}: {reason}; running in the CasADi virtual machine (slower)", reason),
+        stacklevel=3,
     )
     return CompiledFunction(f, False, False, time.perf_counter() - start)
 
@@ -118,7 +119,8 @@ def _build_library(name: str, code: str, cc: str, flags: tuple[str, ...], target
         except (OSError, subprocess.TimeoutExpired) as exc:
             return f"compiler failed ({exc})"
         if proc.returncode != 0:
-            first = (proc.stderr.strip().splitlines() or ["?"])[0]
+            said = (proc.stderr or proc.stdout).strip().splitlines()
+            first = said[0] if said else f"{cc} exited with status {proc.returncode} and printed nothing"
             return f"compilation failed: {first}"
         os.replace(lib, target)
     if target.parent == cache_dir():

@@ -263,10 +263,13 @@ class DivergenceMonitor:
         Returns
         -------
         float
+            0 when no step above 1e-300 s is stable.
         """
         if self.dt is None:
             return 1e-3
         best = stable_step(self.dt, self._eig) if self._eig.size else self.dt
+        if best <= 0.0:
+            return 0.0  # no step above 1e-300 s is stable: nothing to suggest
         return round_down(0.5 * min(best, self.dt) if best < self.dt else 0.25 * self.dt)
 
     def fail(self, t: float, reason: str, numerical: bool = False) -> None:
@@ -294,7 +297,8 @@ class DivergenceMonitor:
         elif self.method == "fmu":
             hint = "try a smaller communication step (--step)"
         else:
-            hint = f"try --dt {self.suggested_dt():g} / --method cvodes"
+            step = self.suggested_dt()
+            hint = f"try --dt {step:g} / --method cvodes" if step > 0 else "try --method cvodes"
         raise DivergenceError(f"diverged at t = {t:.6g} s: {detail}; {hint}", t=float(t), reason=reason)
 
     def summary(self) -> dict[str, Any]:
@@ -539,6 +543,7 @@ class DivergenceMonitor:
         if bad.any():
             lam = eig[bad][np.argmax(np.abs(eig[bad]))] if np.isfinite(eig).all() else complex(np.inf)
             amp = float(np.abs(rk4_amplification(dt * lam))) if np.isfinite(lam) else math.inf
+            amp = math.inf if math.isnan(amp) else amp
             self.fail(
                 t,
                 f"fixed-step RK4 is unstable at dt = {dt:g} s: dt·ρ(J) = {dt * rho:.3g}, "

@@ -57,10 +57,11 @@ def rk4_amplification(z: np.ndarray | complex) -> np.ndarray:
     Returns
     -------
     ndarray
-        ``R(z)``.
+        ``R(z)``; ``inf`` or ``nan`` (without a warning) where it overflows.
     """
     z = np.asarray(z, dtype=complex)
-    return 1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)))
+    with np.errstate(over="ignore", invalid="ignore"):  # |z| ~ 1e80 and more: inf or nan, no warning
+        return 1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)))
 
 
 def unstable_modes(dt: float, eig: np.ndarray) -> np.ndarray:
@@ -78,9 +79,11 @@ def unstable_modes(dt: float, eig: np.ndarray) -> np.ndarray:
     ndarray of bool
         ``|R(dt·λ)| > 1`` and ``> 1.05·e^{dt·Re λ}``.
     """
-    z = dt * eig
-    amp = np.abs(rk4_amplification(z))
-    return (amp > 1.0 + 1e-9) & (amp > 1.05 * np.exp(np.minimum(z.real, 700.0)))
+    with np.errstate(over="ignore", invalid="ignore"):  # an infinite eigenvalue: no warning
+        z = dt * np.asarray(eig, dtype=complex)
+        amp = np.abs(rk4_amplification(z))
+        amp = np.where(np.isnan(amp), np.inf, amp)  # an overflowed R(z) is unbounded, not stable
+        return (amp > 1.0 + 1e-9) & (amp > 1.05 * np.exp(np.minimum(np.nan_to_num(z.real), 700.0)))
 
 
 def stable_step(dt: float, eig: np.ndarray) -> float:
@@ -96,12 +99,16 @@ def stable_step(dt: float, eig: np.ndarray) -> float:
     Returns
     -------
     float
-        The step (``dt`` itself when it is already stable).
+        The step (``dt`` itself when it is already stable, 0 when none above 1e-300 s is).
     """
     eig = np.asarray(eig, dtype=complex).ravel()
     if not unstable_modes(dt, eig).any():
         return dt
-    lo, hi = 0.0, dt
+    lo, hi = 0.5 * dt, dt
+    while unstable_modes(lo, eig).any():  # halve first: the stable step may be 1e-300 of dt
+        if lo < 1e-300:
+            return 0.0
+        lo, hi = 0.5 * lo, lo
     for _ in range(50):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if not unstable_modes(mid, eig).any() else (lo, mid)

@@ -198,3 +198,41 @@ def test_stale_fmu_extractions_are_cleaned_by_the_next_run(tmp_path, monkeypatch
     assert (tmp_path / f"dmeda_fmu_{proc.pid}_x").exists()
     assert main(["demo", "--out", str(tmp_path / "o"), "--stages", "config", "-q"]) == 0
     assert not (tmp_path / f"dmeda_fmu_{proc.pid}_x").exists()
+
+
+def test_warnings_are_one_plain_line_each_and_a_compiler_failure_is_said_once(monkeypatch, capsys):
+    """No file and line of the toolbox's code; the same text once; every CompilerWarning of a
+    run (each compiled function falls back) as one line naming the reason."""
+    import warnings
+
+    from dmeda_ctrl.commands import track
+    from dmeda_ctrl.errors import CompilerWarning
+
+    def run(args):
+        for _ in range(2):
+            warnings.warn("the reference\nis short", UserWarning, stacklevel=1)
+        boom = "compilation failed: boom"
+        warnings.warn(CompilerWarning("sim_chunk: compilation failed: boom; VM", boom), stacklevel=1)
+        warnings.warn(CompilerWarning("chunk sums: compilation failed: boom; NumPy", boom), stacklevel=1)
+        return 0
+
+    monkeypatch.setattr(track, "run", run)
+    assert main(["track"]) == 0
+    assert capsys.readouterr().err.splitlines() == [
+        "dmeda track: warning: the reference is short",
+        "dmeda track: warning: compiled code unavailable (compilation failed: boom); "
+        "running slower without it (set CC to a working C compiler)",
+    ]
+
+
+def test_a_compiler_that_fails_silently_is_named_not_a_question_mark(tmp_path, monkeypatch, capsys):
+    """CC=/bin/false (exit 1, no output): one warning naming it, the run completes (exit 0)."""
+    monkeypatch.setenv("DMEDA_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("CC", "/bin/false")
+    assert main(["track", "--duration", "0.3", "--dt", "0.0013", "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["position_error_max"] >= 0
+    assert err.splitlines() == [
+        "dmeda track: warning: compiled code unavailable (compilation failed: /bin/false exited with "
+        "status 1 and printed nothing); running slower without it (set CC to a working C compiler)"
+    ]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -102,6 +103,22 @@ def test_rk4_stability_boundary_matches_the_real_root_of_r_minus_one():
     assert stable_step(1e-3, np.array([-100.0, -5.0 + 2j])) == 1e-3  # already stable: unchanged
     # imaginary axis: the region reaches ±2√2
     assert abs(rk4_amplification(2j * math.sqrt(2))) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_huge_eigenvalues_overflow_silently_and_count_as_unstable():
+    """kv = 1e300 gives |dt·λ| ~ 1e297: R(z) overflows to inf/nan without a numpy warning,
+    and an overflowed R(z) is unstable, not stable."""
+    from dmeda_ctrl.models.step_checks import unstable_modes
+
+    eig = np.array([-1e300 + 1e300j, -1e300, -1.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        amp = np.abs(rk4_amplification(1e-3 * eig))
+        assert not np.isfinite(amp[:2]).any() and amp[2] == pytest.approx(abs(rk4_amplification(-1e-3)))
+        assert unstable_modes(1e-3, eig).tolist() == [True, True, False]
+        # the stable step is found below dt·2⁻⁵⁰ too (halving first): 2.785/1e300 within 1e-9
+        assert stable_step(1e-3, np.array([-1e300])) == pytest.approx(2.785293563e-300, rel=1e-8)
+        assert stable_step(1e-3, np.array([complex(-np.inf)])) == 0.0
 
 
 def test_step_doubling_estimates_the_true_one_step_error():

@@ -8,6 +8,7 @@ import re
 import numpy as np
 import pytest
 
+from dmeda_ctrl.cli import main
 from dmeda_ctrl.models.reference import circle_reference, save_reference
 
 KEYS = (
@@ -211,3 +212,13 @@ def test_track_bad_config_file_exits_2(cli, tmp_path):
     cfg.write_text("[eso]\nbeta1 = nan\nbeta2 = 1.0\n")
     proc = cli("track", "--config", str(cfg), "--duration", "1")
     assert proc.returncode == 2 and "beta1 must be finite" in proc.stderr
+
+
+def test_a_huge_gain_fails_in_one_line_without_numpy_warnings(tmp_path, capsys):
+    """kv = 1e300: the divergence line only, no 'overflow encountered' before it (exit 1)."""
+    config = tmp_path / "kv.toml"
+    config.write_text("[dynamic]\nkv = 1e300\n")
+    assert main(["track", "--config", str(config), "--duration", "1"]) == 1
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1, err
+    assert "fixed-step RK4 is unstable" in err and "|R(dt·λ)| = inf > 1" in err
