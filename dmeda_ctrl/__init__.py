@@ -8,17 +8,17 @@ reproduction of the source paper's experiments.
 Subpackages: :mod:`dmeda_ctrl.models`, :mod:`dmeda_ctrl.planners`,
 :mod:`dmeda_ctrl.analysis`, :mod:`dmeda_ctrl.optim`, :mod:`dmeda_ctrl.fmu`.
 
-Importing the package (i) in a source checkout maps the top-level ``models/``,
-``planners/`` and ``analysis/`` folders to ``dmeda_ctrl.models`` … as the build does
-(:mod:`dmeda_ctrl._checkout`), and (ii) points numba's on-disk cache at the toolbox's user
-cache folder unless ``NUMBA_CACHE_DIR`` is set (:func:`dmeda_ctrl.cache.configure_numba`).
+Importing the package in a source checkout maps the top-level ``models/``, ``planners/``
+and ``analysis/`` folders to ``dmeda_ctrl.models`` … as the build does
+(:mod:`dmeda_ctrl._checkout`); it touches no file (the planners point numba's on-disk cache
+at the toolbox's user cache folder when they first import numba,
+:func:`dmeda_ctrl.cache.configure_numba`).
 """
 
 from pathlib import Path as _Path
 
 from . import _checkout
 from ._version import __version__
-from .cache import configure_numba as _configure_numba
 from .config import (
     Config,
     DynamicGains,
@@ -42,7 +42,6 @@ from .errors import (
 )
 
 _checkout.install(__name__, _Path(__file__).parent)
-_configure_numba()
 
 __all__ = [
     "__version__",

@@ -4,36 +4,44 @@ Everything the toolbox caches at run time lives in subfolders of :func:`cache_ro
 
 ``casadi``
     shared libraries compiled from CasADi-generated C code (:mod:`dmeda_ctrl.models.compiled`),
-    named ``<function>_<24 hex digits>.so``; capped at ``$DMEDA_CACHE_MAX_BYTES`` bytes
+    named ``<function>_[r|c]<24 hex digits>.so``; capped at ``$DMEDA_CACHE_MAX_BYTES`` bytes
     (default 500 MiB) with least-recently-used eviction (a cache hit refreshes the file's
     modification time, see :func:`touch`);
 ``numba``
-    numba's on-disk cache of the compiled planner kernels (``*.nbi``/``*.nbc``): importing
-    :mod:`dmeda_ctrl` sets ``NUMBA_CACHE_DIR`` to this folder unless the user has set it, so
-    numba no longer writes beside the installed sources;
+    numba's on-disk cache of the compiled planner kernels (``*.nbi``/``*.nbc``): the planners'
+    first import of numba sets ``NUMBA_CACHE_DIR`` to this folder unless the user has set it,
+    so numba no longer writes beside the installed sources;
 ``reference-fmus``
     the Modelica Reference FMUs built for the co-simulation tests and benchmarks.
 
-The root is ``$DMEDA_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/dmeda_ctrl``, else
-``~/.cache/dmeda_ctrl``, else (no home, or not writable) ``dmeda_ctrl-cache-<uid>`` in the
-system temp folder.  The root gets a ``CACHEDIR.TAG`` (https://bford.info/cachedir/) so that
-backup tools skip it.
+The root is ``$DMEDA_CACHE_DIR`` if set (it must be a folder, or not exist yet), else
+``$XDG_CACHE_HOME/dmeda_ctrl``, else ``~/.cache/dmeda_ctrl``, else (no home, or one that
+cannot be read or written) ``dmeda_ctrl-cache-<uid>`` in the system temp folder, with a
+warning.  A folder :func:`cache_dir` creates (the root, a kind's folder) gets a
+``CACHEDIR.TAG`` (https://bford.info/cachedir/) so that backup tools skip it; a folder that
+existed before (``DMEDA_CACHE_DIR=~/mydocs``) is never tagged.  Importing the package
+touches no file.
 
 :func:`clear_cache` deletes only what the toolbox wrote: in ``casadi`` the libraries named
-as above, in ``numba`` numba's index and data files, and the whole content of a folder that
-:func:`cache_dir` created (it carries a ``CACHEDIR.TAG``).  Anything else a user put there
-is left alone.  ``dmeda cache info|clear`` is the command-line front end.
+as above, in ``numba`` the index and data files numba wrote for the toolbox's own kernels
+(the subfolder numba names after the planners' source folder — another project's kernels
+cached in the same folder stay), and the whole content of a folder that :func:`cache_dir`
+created (it carries a ``CACHEDIR.TAG``).  Anything else a user put there is left alone.
+``dmeda cache info|clear`` is the command-line front end.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import importlib.util
 import os
 import re
 import shutil
 import sys
 import tempfile
 import time
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,6 +60,7 @@ __all__ = [
     "cache_dir",
     "cache_max_bytes",
     "configure_numba",
+    "numba_subfolders",
     "touch",
     "enforce_size_limit",
     "cache_info",
@@ -73,9 +82,11 @@ _TAG = (
 )
 #: Files the toolbox writes in a kind's folder that it did not create itself.
 _OWNED_FILES = {
-    "casadi": re.compile(r".+_[0-9a-f]{24}\.(so|dylib|dll)"),
+    "casadi": re.compile(r".+_[rc]?[0-9a-f]{24}\.(so|dylib|dll)"),  # models.compiled._library_path
     "numba": re.compile(r".+\.(nbi|nbc)"),
 }
+#: The packages whose numba kernels (``njit(cache=True)``) the toolbox caches.
+_NUMBA_PACKAGES: tuple[str, ...] = ("dmeda_ctrl.planners",)
 #: Leftover private build folders of an interrupted compilation (removed after an hour).
 _BUILD_PREFIX = ".build_"
 _STALE_SECONDS = 3600.0
@@ -87,10 +98,24 @@ def _check_kind(kind: str) -> str:
 
 def _writable_or_creatable(path: Path) -> bool:
     """True if *path* is a writable folder or could be created under a writable ancestor."""
-    for candidate in (path, *path.parents):
-        if candidate.exists():
-            return candidate.is_dir() and os.access(candidate, os.W_OK | os.X_OK)
+    try:
+        for candidate in (path, *path.parents):
+            if candidate.exists():
+                return candidate.is_dir() and os.access(candidate, os.W_OK | os.X_OK)
+    except OSError:  # an unreadable home (docker --user with HOME=/root), a name too long
+        return False
     return False
+
+
+def _explicit_root(text: str) -> Path:
+    root = Path(text).expanduser()
+    try:
+        is_file = root.exists() and not root.is_dir()
+    except OSError as exc:
+        raise ConfigError(f"DMEDA_CACHE_DIR {text!r}: {exc.strerror or exc}") from None
+    if is_file:
+        raise ConfigError(f"DMEDA_CACHE_DIR {text!r} is not a folder; set it to a folder (or unset it)")
+    return root
 
 
 def _temp_root() -> Path:
@@ -105,12 +130,17 @@ def cache_root() -> Path:
     -------
     Path
         ``$DMEDA_CACHE_DIR``; else ``$XDG_CACHE_HOME/dmeda_ctrl``; else
-        ``~/.cache/dmeda_ctrl``; else, when neither can be written, a folder in the
-        system temp directory.
+        ``~/.cache/dmeda_ctrl``; else, when neither can be read and written, a folder in
+        the system temp directory (with a :class:`RuntimeWarning` naming it).
+
+    Raises
+    ------
+    ConfigError
+        When ``$DMEDA_CACHE_DIR`` names an existing file (or cannot be looked at).
     """
     explicit = os.environ.get("DMEDA_CACHE_DIR", "").strip()
     if explicit:
-        return Path(explicit).expanduser()
+        return _explicit_root(explicit)
     candidates: list[Path] = []
     xdg = os.environ.get("XDG_CACHE_HOME", "").strip()
     if xdg and os.path.isabs(xdg):  # the XDG spec ignores relative values
@@ -120,13 +150,31 @@ def cache_root() -> Path:
     for candidate in candidates:
         if _writable_or_creatable(candidate):
             return candidate
-    return _temp_root()
+    fallback = _temp_root()
+    tried = f"{candidates[-1]} cannot be used" if candidates else "there is no home folder"
+    warnings.warn(
+        f"the user cache folder {tried}; caching in {fallback} (set DMEDA_CACHE_DIR to choose)",
+        RuntimeWarning,
+        stacklevel=2,
+    )
+    return fallback
 
 
 def _tag(folder: Path) -> None:
     tag = folder / _TAG_NAME
     if not tag.exists():
         tag.write_text(_TAG, encoding="utf-8")
+
+
+def _make_tagged(folder: Path, parents: bool) -> None:
+    """Create *folder* and tag it; a folder that already exists is left as it is (untagged)."""
+    try:
+        folder.mkdir(parents=parents)
+    except FileExistsError:
+        if folder.is_dir():
+            return
+        raise
+    _tag(folder)
 
 
 def cache_dir(kind: str, create: bool = True) -> Path:
@@ -138,7 +186,8 @@ def cache_dir(kind: str, create: bool = True) -> Path:
         One of :data:`CACHE_KINDS`.
     create : bool
         Create the folder (and the root) if missing.  A folder created here carries a
-        ``CACHEDIR.TAG``, which makes its whole content the toolbox's to clear.
+        ``CACHEDIR.TAG``, which makes its whole content the toolbox's to clear; a folder
+        that already existed is not tagged.
 
     Returns
     -------
@@ -148,16 +197,18 @@ def cache_dir(kind: str, create: bool = True) -> Path:
     Raises
     ------
     ConfigError
-        When the folder cannot be created (names ``DMEDA_CACHE_DIR``).
+        When the folder cannot be created (names ``DMEDA_CACHE_DIR``), or for a capped kind
+        when ``$DMEDA_CACHE_MAX_BYTES`` is invalid (checked on every use, not only when an
+        entry is added).
     """
     root = cache_root()
     folder = root / _check_kind(kind)
+    if kind in CAPPED_KINDS:
+        cache_max_bytes()
     if create and not folder.is_dir():
         try:
-            root.mkdir(parents=True, exist_ok=True)
-            _tag(root)
-            folder.mkdir(exist_ok=True)
-            _tag(folder)
+            _make_tagged(root, parents=True)
+            _make_tagged(folder, parents=False)
         except OSError as exc:
             raise ConfigError(
                 f"cannot create the cache folder {folder} ({exc.strerror or exc}); "
@@ -192,7 +243,8 @@ def configure_numba() -> str:
 
     Sets ``NUMBA_CACHE_DIR`` when it is unset (numba reads it when first imported) and, if
     numba is already imported with no cache folder configured, its ``config.CACHE_DIR``.
-    Nothing is created here; numba creates the folder when it first writes.
+    Nothing is created here; numba creates the folder when it first writes.  The planners
+    call it before they import numba (importing :mod:`dmeda_ctrl` does not).
 
     Returns
     -------
@@ -221,6 +273,26 @@ def touch(path: str | os.PathLike[str]) -> None:
         os.utime(path)
 
 
+def numba_subfolders() -> tuple[str, ...]:
+    """The subfolders numba names for the toolbox's kernels in its cache folder.
+
+    numba caches a function of ``DIR/module.py`` in ``<NUMBA_CACHE_DIR>/<basename(DIR)>_<sha1
+    of DIR>`` (``numba.core.caching._CacheLocator.get_suitable_cache_subpath``); these are
+    the names for the source folders of :data:`_NUMBA_PACKAGES` of this installation.
+
+    Returns
+    -------
+    tuple of str
+    """
+    names = []
+    for package in _NUMBA_PACKAGES:
+        spec = importlib.util.find_spec(package)
+        for location in (spec.submodule_search_locations or []) if spec is not None else []:
+            path = os.path.abspath(location)
+            names.append(f"{os.path.basename(path)}_{hashlib.sha1(path.encode()).hexdigest()}")
+    return tuple(names)
+
+
 def _owned(kind: str, folder: Path) -> list[Path]:
     """Files in *folder* that the toolbox wrote (see the module docstring)."""
     if not folder.is_dir():
@@ -230,7 +302,14 @@ def _owned(kind: str, folder: Path) -> list[Path]:
     pattern = _OWNED_FILES.get(kind)
     if pattern is None:
         return []
-    return [p for p in folder.rglob("*") if p.is_file() and pattern.fullmatch(p.name)]
+    if kind == "numba":
+        places = [folder / name for name in numba_subfolders()]
+        return [p for place in places if place.is_dir() for p in place.iterdir() if _matches(p, pattern)]
+    return [p for p in folder.iterdir() if _matches(p, pattern)]
+
+
+def _matches(path: Path, pattern: re.Pattern[str]) -> bool:
+    return pattern.fullmatch(path.name) is not None and path.is_file() and not path.is_symlink()
 
 
 def _size(path: Path) -> int:
@@ -339,7 +418,8 @@ class CacheInfo:
     entries : tuple of CacheEntry
         One per kind, in :data:`CACHE_KINDS` order.
     numba_cache_dir : str
-        ``NUMBA_CACHE_DIR`` in force (may lie outside the root if the user set it).
+        ``NUMBA_CACHE_DIR`` in force (may lie outside the root if the user set it), else the
+        folder the planners will set it to.
     """
 
     root: Path
@@ -381,7 +461,8 @@ def cache_info() -> CacheInfo:
         files = _owned(kind, folder)
         cap = cache_max_bytes() if kind in CAPPED_KINDS else None
         entries.append(CacheEntry(kind, folder, len(files), sum(_size(p) for p in files), cap))
-    return CacheInfo(root, tuple(entries), os.environ.get("NUMBA_CACHE_DIR", ""))
+    numba = os.environ.get("NUMBA_CACHE_DIR", "") or str(root / "numba")  # what the planners set
+    return CacheInfo(root, tuple(entries), numba)
 
 
 @dataclass(frozen=True)

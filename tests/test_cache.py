@@ -68,7 +68,8 @@ def test_root_falls_back_to_temp_when_home_is_not_writable(
     monkeypatch.delenv("DMEDA_CACHE_DIR", raising=False)
     monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
     monkeypatch.setenv("HOME", str(home))
-    got = cache.cache_root()
+    with pytest.warns(RuntimeWarning, match="caching in .*dmeda_ctrl-cache-"):
+        got = cache.cache_root()
     assert got.parent == Path(__import__("tempfile").gettempdir())
     assert got.name.startswith("dmeda_ctrl-cache-")
 
@@ -129,11 +130,15 @@ def test_clear_removes_only_what_the_toolbox_wrote(root: Path) -> None:
     lib = _lib(casadi, "f", 100, 0)
     mine = casadi / "my-notes.so"  # name not of the toolbox's form
     mine.write_text("keep")
-    numba = root / "numba" / "planners_abc"  # created by numba itself (untagged)
+    numba = root / "numba" / cache.numba_subfolders()[0]  # created by numba itself (untagged)
     numba.mkdir(parents=True)
     (numba / "astar.octile-28.py311.nbi").write_bytes(b"i" * 10)
     (numba / "astar.octile-28.py311.1.nbc").write_bytes(b"c" * 20)
     (numba / "readme.txt").write_text("keep")
+    other = root / "numba" / ("otherproject_" + "0" * 40)  # another project's kernels, same folder
+    other.mkdir()
+    (other / "kernel.f-3.py311.nbi").write_bytes(b"o" * 7)
+    (other / "kernel.f-3.py311.1.nbc").write_bytes(b"o" * 9)
     fmus = cache.cache_dir("reference-fmus")  # tagged: all of it is the toolbox's
     (fmus / "build").mkdir()
     (fmus / "build" / "BouncingBall.fmu").write_bytes(b"f" * 30)
@@ -148,11 +153,119 @@ def test_clear_removes_only_what_the_toolbox_wrote(root: Path) -> None:
     res = cache.clear_cache(["numba"])
     assert (res.files, res.bytes, res.kinds) == (2, 30, ("numba",))
     assert lib.exists() and (numba / "readme.txt").exists()
+    assert sorted(p.name for p in other.iterdir()) == ["kernel.f-3.py311.1.nbc", "kernel.f-3.py311.nbi"]
     res = cache.clear_cache()
     assert (res.files, res.bytes) == (2, 130)
     assert not lib.exists() and mine.read_text() == "keep"
     assert (fmus / "CACHEDIR.TAG").exists() and not (fmus / "build").exists()
     assert cache.clear_cache().files == 0  # idempotent
+    assert len(list(other.iterdir())) == 2
+
+
+def test_numba_subfolder_is_the_one_numba_names_for_the_planners() -> None:
+    """Cross-check of the toolbox's rule against numba's own locator, for every kernel module."""
+    caching = pytest.importorskip("numba.core.caching")
+    import dmeda_ctrl.planners.antwalk as antwalk
+    import dmeda_ctrl.planners.astar as astar
+
+    for module in (astar, antwalk):
+        assert caching._CacheLocator.get_suitable_cache_subpath(module.__file__) in cache.numba_subfolders()
+
+
+def test_every_library_name_of_the_compile_cache_is_owned(root: Path) -> None:
+    """The names models.compiled gives ("", "r" recipe, "c" C source) are counted, capped and
+    cleared; a same-looking name with another mark is not the toolbox's."""
+    from dmeda_ctrl.models import compiled
+
+    folder = cache.cache_dir("casadi")
+    libs = [compiled._library_path("f", mark, "src", "gcc", (), folder) for mark in ("", "r", "c")]
+    for i, lib in enumerate(libs):
+        lib.write_bytes(b"\0" * 10)
+        os.utime(lib, (time.time() - 100 + i, time.time() - 100 + i))
+    foreign = folder / f"f_x{KEY}.so"
+    foreign.write_bytes(b"\0" * 10)
+    assert cache.cache_info().entries[0].files == 3
+    assert cache.enforce_size_limit("casadi", max_bytes=10) == libs[:2]
+    assert cache.clear_cache(["casadi"]).files == 1 and foreign.exists()
+
+
+def test_an_existing_folder_is_never_tagged(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """DMEDA_CACHE_DIR=~/mydocs: the kind folder dmeda creates is tagged, the user's is not
+    (backup tools honouring CACHEDIR.TAG would skip all of it)."""
+    docs = tmp_path / "mydocs"
+    docs.mkdir()
+    (docs / "thesis.tex").write_text("precious")
+    (docs / "reference-fmus").mkdir()  # the user's, named like a kind
+    monkeypatch.setenv("DMEDA_CACHE_DIR", str(docs))
+    assert cache.cache_dir("casadi") == docs / "casadi"
+    assert cache.cache_dir("reference-fmus") == docs / "reference-fmus"
+    assert (docs / "casadi" / "CACHEDIR.TAG").is_file()
+    assert not (docs / "CACHEDIR.TAG").exists() and not (docs / "reference-fmus" / "CACHEDIR.TAG").exists()
+    (docs / "reference-fmus" / "mine.fmu").write_text("keep")
+    assert cache.clear_cache().files == 0 and (docs / "reference-fmus" / "mine.fmu").exists()
+
+
+def test_cache_dir_that_is_a_file_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("DMEDA_CACHE_DIR", str(blocker))
+    for call in (cache.cache_root, cache.cache_info, lambda: cache.cache_dir("numba", create=False)):
+        with pytest.raises(ConfigError, match="DMEDA_CACHE_DIR '.*file' is not a folder"):
+            call()
+    assert blocker.read_text() == "not a folder"
+
+
+def test_invalid_max_bytes_is_refused_with_a_warm_cache(root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Not only when an entry is added: every use of the capped folder checks the variable."""
+    cache.cache_dir("casadi")
+    monkeypatch.setenv("DMEDA_CACHE_MAX_BYTES", "lots")
+    with pytest.raises(ConfigError, match="DMEDA_CACHE_MAX_BYTES must be an integer"):
+        cache.cache_dir("casadi")
+
+
+def test_unreadable_home_falls_back_to_temp_with_one_warning(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """docker --user with HOME=/root: looking into the home raises PermissionError."""
+    home = tmp_path / "home"
+    real_exists = Path.exists
+
+    def exists(self: Path, *args, **kwargs) -> bool:
+        if self == home or home in self.parents:
+            raise PermissionError(13, "Permission denied", str(self))
+        return real_exists(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "exists", exists)
+    monkeypatch.delenv("DMEDA_CACHE_DIR", raising=False)
+    monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
+    monkeypatch.setenv("HOME", str(home))
+    with pytest.warns(RuntimeWarning, match=r"user cache folder .*home/\.cache/dmeda_ctrl cannot be used"):
+        got = cache.cache_root()
+    assert got == cache._temp_root()
+
+
+def test_import_and_help_touch_no_cache_folder(tmp_path: Path) -> None:
+    """A home that cannot even be looked at (here: a name too long for the file system, which
+    stat refuses as PermissionError would): 'dmeda --help' works, nothing is created; 'dmeda
+    cache info' says once that it falls back to the temp folder."""
+    env = _env(HOME=str(tmp_path / ("h" * 300)))
+    env.pop("XDG_CACHE_HOME", None)
+    helped = subprocess.run(
+        [sys.executable, "-m", "dmeda_ctrl", "--help"], env=env, capture_output=True, text=True
+    )
+    assert helped.returncode == 0 and helped.stderr == "" and "usage: dmeda" in helped.stdout
+    code = "import os, dmeda_ctrl, dmeda_ctrl.cli; print(os.environ.get('NUMBA_CACHE_DIR'))"
+    imported = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert imported.stdout.strip() == "None" and imported.stderr == ""
+    info = subprocess.run(
+        [sys.executable, "-m", "dmeda_ctrl", "cache", "info", "--json"],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert info.returncode == 0, info.stderr
+    assert json.loads(info.stdout)["root"] == str(cache._temp_root())
+    assert len(info.stderr.splitlines()) == 1 and "warning: the user cache folder" in info.stderr
 
 
 def _env(**extra: str) -> dict[str, str]:
@@ -161,8 +274,9 @@ def _env(**extra: str) -> dict[str, str]:
     return env
 
 
-def test_numba_cache_dir_is_set_at_import_unless_the_user_chose(tmp_path: Path) -> None:
-    code = "import os, dmeda_ctrl; print(os.environ['NUMBA_CACHE_DIR'])"
+def test_numba_cache_dir_is_set_by_the_planners_unless_the_user_chose(tmp_path: Path) -> None:
+    pytest.importorskip("numba")
+    code = "import os, dmeda_ctrl.planners.astar; print(os.environ['NUMBA_CACHE_DIR'])"
     out = subprocess.run(
         [sys.executable, "-c", code], env=_env(DMEDA_CACHE_DIR=str(tmp_path)), capture_output=True, text=True
     )
@@ -177,14 +291,15 @@ def test_numba_cache_dir_is_set_at_import_unless_the_user_chose(tmp_path: Path) 
 
 
 def test_numba_writes_its_cache_into_the_cache_root(tmp_path: Path) -> None:
-    """A cached njit kernel (as the planners' are) lands in <root>/numba, not beside its source."""
+    """A cached njit kernel (as the planners' are) lands in <root>/numba, not beside its source;
+    it is not the toolbox's, so 'cache clear' leaves it."""
     pytest.importorskip("numba")
     src = tmp_path / "src"
     src.mkdir()
     (src / "kernel_mod.py").write_text(
         "from numba import njit\n\n@njit(cache=True)\ndef twice(x):\n    return 2 * x\n"
     )
-    code = "import dmeda_ctrl, kernel_mod; print(kernel_mod.twice(21))"
+    code = "import dmeda_ctrl.planners.astar, kernel_mod; print(kernel_mod.twice(21))"
     root = tmp_path / "root"
     out = subprocess.run(
         [sys.executable, "-c", code],
@@ -195,6 +310,14 @@ def test_numba_writes_its_cache_into_the_cache_root(tmp_path: Path) -> None:
     assert out.returncode == 0 and out.stdout.strip() == "42", out.stderr
     assert list((root / "numba").rglob("*.nbi")), "numba wrote no index file into the cache root"
     assert not list(src.rglob("*.nbi")), "numba wrote its cache beside the source"
+    cleared = subprocess.run(
+        [sys.executable, "-m", "dmeda_ctrl", "cache", "clear", "--kind", "numba", "--json"],
+        env=_env(DMEDA_CACHE_DIR=str(root)),
+        capture_output=True,
+        text=True,
+    )
+    assert cleared.returncode == 0 and json.loads(cleared.stdout)["files"] == 0, cleared.stderr
+    assert list((root / "numba").rglob("*.nbi"))
 
 
 def test_compile_cache_lives_in_the_root_and_is_capped(root: Path, monkeypatch: pytest.MonkeyPatch) -> None:

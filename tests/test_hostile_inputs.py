@@ -176,6 +176,14 @@ def _existing_plot(t: Path) -> None:
     (t / "p.png").write_text("the user's earlier figure")
 
 
+def _foreign_cache(t: Path) -> None:
+    """A shared cache folder ("cache") holding another project's numba kernels."""
+    other = t / "cache" / "numba" / ("otherproject_" + "0" * 40)
+    other.mkdir(parents=True)
+    (other / "kernel.f-3.py311.nbi").write_bytes(b"index")
+    (other / "kernel.f-3.py311.1.nbc").write_bytes(b"data")
+
+
 SETUPS: dict[str, Callable[[Path], None]] = {
     "user": _user_folder,
     "dmeda": _dmeda_folder,
@@ -187,6 +195,7 @@ SETUPS: dict[str, Callable[[Path], None]] = {
     "symlink": _symlink,
     "sub": _subfolder,
     "plot": _existing_plot,
+    "foreign cache": _foreign_cache,
 }
 
 
@@ -325,6 +334,7 @@ MAPS = [
     C("map", "plan /dev/zero --start 1,1 --goal 2,2", 2, "not a regular file"),
     C("map", "plan {h}/folder --start 1,1 --goal 2,2", 2, "directory"),
     C("map", "plan {h}/missing.map --start 1,1 --goal 2,2", 2, "not found"),
+    C("map", "plan {h}/" + "m" * 300 + ".map --start 1,1 --goal 2,2", 2, "File name too long"),
     C(
         "map",
         "plan {h}/lak105d.map --start 1,1 --goal 2,2",
@@ -356,6 +366,22 @@ FILES = [
         2,
         "nested too deeply",
     ),
+]
+
+CACHE = [
+    C("cache", "cache info", 2, "DMEDA_CACHE_DIR '", env={"DMEDA_CACHE_DIR": "{h}/big.txt"}),
+    C("cache", "track --duration 0.5", 2, "big.txt' is not a folder", env={"DMEDA_CACHE_DIR": "{h}/big.txt"}),
+    # the compile cache is warm (or not): an invalid cap is refused either way
+    C(
+        "cache",
+        "track --duration 0.5",
+        2,
+        "DMEDA_CACHE_MAX_BYTES must be an integer",
+        env={"DMEDA_CACHE_MAX_BYTES": "lots"},
+    ),
+    C("cache", "cache info", 2, "DMEDA_CACHE_MAX_BYTES must be >= 0", env={"DMEDA_CACHE_MAX_BYTES": "-1"}),
+    # exit 0, and another project's kernels in the shared folder are all still there
+    C("cache", "cache clear", 0, "removed 0 files", setup="foreign cache", env={"DMEDA_CACHE_DIR": "cache"}),
 ]
 
 SCENARIOS = [
@@ -527,7 +553,9 @@ NUMERIC = [
     for value in values
 ]
 
-CLI_CASES: list[Case] = OUTPUT_FOLDERS + OUTPUT_FILES + LIMITS + MAPS + FILES + SCENARIOS + OPTIONS + NUMERIC
+CLI_CASES: list[Case] = (
+    OUTPUT_FOLDERS + OUTPUT_FILES + LIMITS + MAPS + FILES + CACHE + SCENARIOS + OPTIONS + NUMERIC
+)
 
 _TEMP = re.compile(r"\.dmeda-(tmp|old)-")
 
@@ -547,8 +575,10 @@ def _snapshot(folder: Path) -> dict[str, bytes | None]:
 def test_cli_case(case, h, tmp_path, monkeypatch, capsys):
     for key in ("DMEDA_MAX_SAMPLES", "DMEDA_MAX_CELLS", "DMEDA_MAX_INPUT_BYTES"):
         monkeypatch.delenv(key, raising=False)
+    for key in ("DMEDA_CACHE_MAX_BYTES",):
+        monkeypatch.delenv(key, raising=False)
     for key, value in case.env.items():
-        monkeypatch.setenv(key, value)
+        monkeypatch.setenv(key, value.replace("{h}", str(h)))
     if case.setup:
         SETUPS[case.setup](tmp_path)
     before = _snapshot(tmp_path)
@@ -811,5 +841,6 @@ def test_table_covers_every_class():
         "scenario",
         "option",
         "numeric option",
+        "cache",
     ):
         assert counts.get(cls, 0) >= 5, counts
