@@ -8,7 +8,7 @@ The rest comes with extras (``pyproject.toml``):
     (and so ``dmeda plan`` and ``dmeda demo``);
 ``bench``
     pycma and tqdm — the CMA-ES anchor of :mod:`dmeda_ctrl.optim` and the progress bars of
-    ``dmeda bench``;
+    ``dmeda bench`` (without tqdm the runs are the same, without bars);
 ``dask``
     dask.distributed — ``dmeda bench --executor dask``;
 ``all``

@@ -333,7 +333,6 @@ def test_installed_package_under_test(installed_package: Path) -> None:
     ("blocked", "statement", "extra"),
     [
         ("numba", "import dmeda_ctrl.planners.astar", "planners"),
-        ("tqdm", "import dmeda_ctrl.bench.runner", "bench"),
         (
             "cma",
             "from dmeda_ctrl.optim import optimizer, problem; from dmeda_ctrl.termination import Termination; "
@@ -352,6 +351,22 @@ def test_missing_extra_is_one_clear_line(blocked: str, statement: str, extra: st
     assert proc.returncode == 0, proc.stderr
     pattern = rf"{blocked} is not installed \(needed by [^)]+\): pip install 'dmeda-ctrl\[{extra}\]'"
     assert re.fullmatch(pattern, proc.stdout.strip()), proc.stdout
+
+
+def test_optimize_and_the_bench_executors_work_without_tqdm() -> None:
+    """The core install has no tqdm: 'dmeda optimize' runs (it once failed with 'tqdm is not
+    installed (needed by dmeda bench)'), and an executor with progress runs without bars."""
+    code = (
+        "import sys; sys.modules['tqdm'] = None\n"
+        "from dmeda_ctrl.cli import main\n"
+        "from dmeda_ctrl.bench.runner import Task, executor\n"
+        "with executor('serial', progress=True) as ex:\n"
+        "    assert ex.map([Task('json:dumps', {'obj': [1]})], 'bars') == ['[1]']\n"
+        "sys.exit(main(['optimize', 'sphere', '--dim', '2', '--iterations', '3', '--ants', '5', '--json']))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert json.loads(proc.stdout)["evaluations"] > 0
 
 
 def test_missing_extra_on_the_command_line(tmp_path: Path) -> None:

@@ -6,6 +6,9 @@ that returns the results *in task order*.  Per-task seeds are derived from the m
 with :meth:`numpy.random.SeedSequence.spawn`, keyed by the experiment name, so a task's seed
 depends only on (master seed, experiment, task index) — never on worker scheduling — and the
 same seed gives the same numbers whatever the executor.
+
+Progress bars are tqdm's, where tqdm is installed (the ``bench`` extra); without it the
+executors run the same, without bars (``dmeda optimize`` works with the core install).
 """
 
 from __future__ import annotations
@@ -23,13 +26,12 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.errors import BenchmarkError, ConfigError
-from dmeda_ctrl.extras import missing_extra
 from dmeda_ctrl.workers import process_pool
 
 try:
     from tqdm import tqdm
-except ModuleNotFoundError as exc:  # pip install 'dmeda-ctrl[bench]'
-    raise missing_extra(exc, "bench", "dmeda bench") from None
+except ModuleNotFoundError:  # the core install: no progress bars (pip install 'dmeda-ctrl[bench]')
+    tqdm = None
 
 __all__ = [
     "Task",
@@ -232,8 +234,20 @@ class Executor:
             bar.close()
 
 
-def _bar(total: int, description: str, enabled: bool) -> tqdm:
-    """A tqdm bar on stderr, shown only when *enabled* and stderr is a terminal."""
+class _NoBar:
+    """What :func:`_bar` gives without tqdm: a bar that shows nothing."""
+
+    def update(self, n: int = 1) -> None:
+        """Count *n* more tasks done (nothing shown)."""
+
+    def close(self) -> None:
+        """End the bar (nothing shown)."""
+
+
+def _bar(total: int, description: str, enabled: bool) -> Any:
+    """A tqdm bar on stderr, shown only when *enabled*, stderr is a terminal and tqdm is installed."""
+    if tqdm is None:
+        return _NoBar()
     return tqdm(
         total=total,
         desc=description,
