@@ -183,6 +183,12 @@ def as_tuple():
 
 def broken():
     raise RuntimeError("boom")
+
+
+def exits():
+    import sys
+
+    sys.exit(0)
 """
 
 
@@ -221,6 +227,12 @@ def test_cli_exports_a_model_file(cli, tmp_path):
         ("{dir}/my_model.py:as_tuple", "parameters: no default value for 'a'"),
         ("{dir}/my_model.py", "--model must be FILE.py:FUNC"),
         ("{dir}/my_model.txt:pendulum", "must be a .py file"),
+        # sys.exit() in user code is a failed model file, not a successful run without an FMU
+        ("{dir}/my_model.py:exits", r"my_model.py:exits\(\) failed: it called sys.exit\(0\)"),
+        (
+            "{dir}/exits_at_import.py:pendulum",
+            r"exits_at_import.py: running the file failed: it called sys.exit\(0\)",
+        ),
     ],
 )
 def test_cli_model_bad_input_exits_2(cli, tmp_path, model, message):
@@ -228,6 +240,7 @@ def test_cli_model_bad_input_exits_2(cli, tmp_path, model, message):
 
     (tmp_path / "my_model.py").write_text(_MODEL_FILE)
     (tmp_path / "my_model.txt").write_text(_MODEL_FILE)
+    (tmp_path / "exits_at_import.py").write_text("import sys\n\nsys.exit(0)\n" + _MODEL_FILE)
     out = tmp_path / "x.fmu"
     proc = cli("fmu", "export", "--model", model.format(dir=tmp_path), "--out", str(out))
     assert proc.returncode == 2, proc.stderr

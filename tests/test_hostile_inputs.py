@@ -103,6 +103,8 @@ def h(tmp_path_factory) -> Path:
         "version.scen": "version 2\n" + SCEN_OK,
         "empty.scen": SCEN_HEAD,
         "big.txt": "x" * 5000,
+        "exits.py": "import sys\n\nsys.exit(0)\n\ndef f():\n    return None\n",
+        "exits_in_func.py": "import sys\n\ndef f():\n    sys.exit(3)\n",
     }
     for name, content in files.items():
         path = d / name
@@ -384,6 +386,52 @@ CACHE = [
     C("cache", "cache clear", 0, "removed 0 files", setup="foreign cache", env={"DMEDA_CACHE_DIR": "cache"}),
 ]
 
+MODEL_EXPORT = [
+    # sys.exit() in a model file is a failed model file (it ended the run with exit 0, no FMU)
+    C(
+        "model export",
+        "fmu export --model {h}/exits.py:f --out x.fmu",
+        2,
+        "exits.py: running the file failed: it called sys.exit(0)",
+    ),
+    C(
+        "model export",
+        "fmu export --model {h}/exits_in_func.py:f --out x.fmu",
+        2,
+        "f() failed: it called sys.exit(3)",
+    ),
+    # options the chosen kind would ignore are refused
+    C(
+        "model export",
+        "fmu export --kind controller --disturbance square --out x.fmu",
+        2,
+        "--disturbance applies to --kind closed-loop",
+    ),
+    C(
+        "model export",
+        "fmu export --kind plant --disturbance none --out x.fmu",
+        2,
+        "--disturbance applies to --kind closed-loop",
+    ),
+    C(
+        "model export",
+        "fmu export --kind plant --reference line --out x.fmu",
+        2,
+        "--reference applies to --kind closed-loop or controller",
+    ),
+    C(
+        "model export",
+        "fmu export --model {h}/exits.py:f --kind plant --out x.fmu",
+        2,
+        "goes with --kind model",
+    ),
+]
+
+SIGNALS = [
+    C("signal", "track --delay-signal command", 2, "--delay-signal needs --delay SECONDS > 0"),
+    C("signal", "track --delay-signal torque --delay 0", 2, "--delay-signal needs --delay"),
+]
+
 SCENARIOS = [
     C(
         "scenario",
@@ -554,7 +602,17 @@ NUMERIC = [
 ]
 
 CLI_CASES: list[Case] = (
-    OUTPUT_FOLDERS + OUTPUT_FILES + LIMITS + MAPS + FILES + CACHE + SCENARIOS + OPTIONS + NUMERIC
+    OUTPUT_FOLDERS
+    + OUTPUT_FILES
+    + LIMITS
+    + MAPS
+    + FILES
+    + CACHE
+    + MODEL_EXPORT
+    + SIGNALS
+    + SCENARIOS
+    + OPTIONS
+    + NUMERIC
 )
 
 _TEMP = re.compile(r"\.dmeda-(tmp|old)-")
@@ -842,5 +900,6 @@ def test_table_covers_every_class():
         "option",
         "numeric option",
         "cache",
+        "model export",
     ):
         assert counts.get(cls, 0) >= 5, counts

@@ -75,14 +75,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--reference",
-        default="circle",
-        help="line, circle or a reference JSON file (closed loop, controller)",
+        default=None,
+        help="line, circle (default) or a reference JSON file (closed loop, controller)",
     )
     p.add_argument(
         "--disturbance",
         choices=("constant", "none", "square"),
-        default="constant",
-        help="plant disturbance inside the closed-loop FMU",
+        default=None,
+        help="plant disturbance inside the closed-loop FMU (default constant; closed loop only)",
     )
     p.add_argument("--fixed-step", type=float, default=1e-3, help="internal RK4 step of CS FMUs [s]")
     p.add_argument("--out", required=True, metavar="FILE.fmu")
@@ -147,6 +147,16 @@ def _simulation_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
+def _check_export_options(args: argparse.Namespace, kind: str) -> None:
+    """Refuse an option the chosen --kind would ignore (exit 2), instead of dropping it."""
+    if args.disturbance is not None and kind != "closed-loop":
+        raise FMUInputError(
+            f"--disturbance applies to --kind closed-loop; the {kind} FMU has no disturbance to choose"
+        )
+    if args.reference is not None and kind not in ("closed-loop", "controller"):
+        raise FMUInputError(f"--reference applies to --kind closed-loop or controller, not {kind}")
+
+
 def _export(args, config) -> int:
     from ..fmu.export import (
         export_closed_loop_fmu,
@@ -159,6 +169,8 @@ def _export(args, config) -> int:
     kind = args.kind or ("model" if args.model else "plant")
     if (kind == "model") != bool(args.model):
         raise FMUInputError("--model FILE.py:FUNC goes with --kind model (or no --kind)")
+    _check_export_options(args, kind)
+    reference = args.reference or "circle"
     interface = args.interface or ("me" if args.fmi == 3 else "cs")
     common = {"fmi": args.fmi, "interface": interface}
     if kind == "model":
@@ -169,14 +181,14 @@ def _export(args, config) -> int:
         res = export_plant_fmu(args.out, config.robot, fixed_step=args.fixed_step, **common)
     elif kind == "controller":
         res = export_controller_fmu(
-            args.out, reference=args.reference, config=config, fixed_step=args.fixed_step, **common
+            args.out, reference=reference, config=config, fixed_step=args.fixed_step, **common
         )
     else:
         res = export_closed_loop_fmu(
             args.out,
-            reference=args.reference,
+            reference=reference,
             config=config,
-            disturbance=args.disturbance,
+            disturbance=args.disturbance or "constant",
             fixed_step=args.fixed_step,
             **common,
         )

@@ -86,9 +86,9 @@ def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--delay-signal",
         choices=("torque", "command"),
-        default="torque",
+        default=None,
         help="what --delay acts on: the wheel torques (default) or the kinematic "
-        "velocity command on its way to the velocity controller",
+        "velocity command on its way to the velocity controller (needs --delay)",
     )
     parser.add_argument(
         "--torque-limit",
@@ -176,6 +176,8 @@ def _check_args(args: argparse.Namespace) -> None:
         raise ConfigError("--eso-beta1 and --eso-beta2 must be given together")
     if args.eso_bandwidth is not None and args.eso_beta1 is not None:
         raise ConfigError("give either --eso-beta1/--eso-beta2 or --eso-bandwidth, not both")
+    if args.delay_signal is not None and not args.delay > 0:
+        raise ConfigError("--delay-signal needs --delay SECONDS > 0: without a delay it acts on nothing")
     if args.noise > 0 and args.method == "cvodes":
         raise ConfigError("--noise needs --method rk4 (noise is sampled per fixed step)")
     duration, what = args.duration, "" if args.duration is None else f"--duration {args.duration:g} s"
@@ -274,7 +276,7 @@ def _loop(args: argparse.Namespace, config, reference):
         delay=args.delay,
         noise=args.noise,
         use_eso=not args.no_eso,
-        delay_signal=args.delay_signal,
+        delay_signal=args.delay_signal or "torque",
     )
     return closed_loop(config, reference, disturbance_from_spec(args.disturbance), controller, options)
 
@@ -289,7 +291,7 @@ def _settings(args: argparse.Namespace, config, reference, duration: float) -> d
         method=args.method,
         seed=args.seed,
         noise=args.noise,
-        delay_signal=args.delay_signal,
+        delay_signal=args.delay_signal or "torque",
         eso_beta1=config.eso.beta1,
         eso_beta2=config.eso.beta2,
         use_eso=not args.no_eso,

@@ -312,6 +312,10 @@ def _model_kwargs(value: Any, where: str) -> dict[str, Any]:
 def _run_model_file(module: types.ModuleType, source: str, path: Path, func: str) -> Any:
     try:
         exec(compile(source, str(path), "exec"), module.__dict__)
+    except SystemExit as exc:  # sys.exit() in user code ends the model file, not the run
+        raise FMUInputError(
+            f"--model {path.name}: running the file failed: it called sys.exit({exc.code!r})"
+        ) from None
     except Exception as exc:
         raise FMUInputError(
             f"--model {path.name}: running the file failed: {type(exc).__name__}: {exc}"
@@ -330,6 +334,10 @@ def _run_model_file(module: types.ModuleType, source: str, path: Path, func: str
         raise FMUInputError(f"--model {path.name}: no function {func!r}{hint}")
     try:
         return fn()
+    except SystemExit as exc:
+        raise FMUInputError(
+            f"--model {path.name}:{func}() failed: it called sys.exit({exc.code!r})"
+        ) from None
     except Exception as exc:
         raise FMUInputError(f"--model {path.name}:{func}() failed: {type(exc).__name__}: {exc}") from exc
 
