@@ -246,3 +246,25 @@ def test_cli_model_bad_input_exits_2(cli, tmp_path, model, message):
     assert proc.returncode == 2, proc.stderr
     assert re.search(message, proc.stderr) and len(proc.stderr.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_a_model_whose_derivative_is_nan_fails_in_one_plain_line(tmp_path, capfd):
+    """CVode on a NaN derivative: one line naming the solver's reason, without SUNDIALS' own
+    '[ERROR][rank 0][<FMPy's build path>]' line on file descriptor 2 or the path in the error."""
+    from dmeda_ctrl.cli import main
+    from dmeda_ctrl.fmu import export_model
+
+    x, u, p = ca.SX.sym("x"), ca.SX.sym("u"), ca.SX.sym("p")
+    ode = ca.Function("ode", [x, u, p], [ca.sqrt(p - 2) * x + u])  # sqrt(-1): NaN
+    names = {"states": ["x"], "inputs": ["u"], "parameters": ["a"], "start": {"a": 1.0, "x": 1.0}}
+    fmu = tmp_path / "nan.fmu"
+    assert export_model(ode, fmu, **names).problems == ()
+    capfd.readouterr()
+    for timeout in ("0", "60"):  # in this process, and in the wall-limited child
+        assert main(["fmu", "simulate", str(fmu), "--duration", "1", "--timeout", timeout]) == 1
+        err = capfd.readouterr().err
+        assert len(err.splitlines()) == 1, err
+        assert err.startswith(
+            "dmeda fmu: error: nan.fmu: FMPy simulation failed (CVode error (code -4): At t = 0"
+        )
+        assert "[ERROR]" not in err and "cvode.c" not in err and "corrector convergence test failed" in err

@@ -183,12 +183,12 @@ def test_corruption_at_many_offsets_is_a_bad_fmu(tmp_path):
         dst.write_bytes(bytes(raw))
         with pytest.raises(FMUInputError, match=rf"c{k}.fmu: corrupt FMU archive \(") as err:
             open_fmu(dst, workdir=work)
-        kinds.add(str(err.value).split("(")[1].split(":")[0])
+        kinds.add(str(err.value).split("(")[1].split(" in member ")[0].split(":")[0])
         with pytest.raises(FMUInputError, match="corrupt FMU archive"):
             inspect_fmu(dst)
     assert k >= 39
     assert not list(work.iterdir())
-    assert kinds == {"zlib.error", "zipfile.BadZipFile"}  # inflate errors and CRC mismatches
+    assert kinds == {"damaged data", "CRC mismatch"}  # inflate errors and CRC mismatches, in words
 
 
 def test_validate_checks_crcs(tmp_path):
@@ -207,7 +207,10 @@ def test_validate_checks_crcs(tmp_path):
         FMUInputError, match=r"crc.fmu: corrupt FMU archive \(CRC mismatch in member 'resources/data.txt'\)"
     ):
         inspect_fmu(dst)
-    with pytest.raises(FMUInputError, match="crc.fmu: corrupt FMU archive .*CRC"):
+    # the same words when extracting: not "zipfile.BadZipFile: Bad CRC-32 for file ..."
+    with pytest.raises(
+        FMUInputError, match=r"^crc.fmu: corrupt FMU archive \(CRC mismatch in member 'resources/data.txt'\)$"
+    ):
         open_fmu(dst, workdir=tmp_path)
     assert [p.name for p in tmp_path.iterdir()] == ["crc.fmu"]
 

@@ -132,10 +132,15 @@ def _read_zip(path: Path) -> zipfile.ZipFile:
 
 
 def _corrupt(path: Path, exc: BaseException) -> FMUInputError:
-    kind = type(exc).__qualname__
-    if type(exc).__module__ != "builtins":
-        kind = f"{type(exc).__module__}.{kind}"
-    return FMUInputError(f"{path.name}: corrupt FMU archive ({kind}: {_one(exc)})")
+    """The archive's damage in words (no ``zipfile.BadZipFile``/``zlib.error`` class names)."""
+    text = _one(exc)
+    if isinstance(exc, zipfile.BadZipFile) and text.startswith("Bad CRC-32 for file "):
+        what = f"CRC mismatch in member {text.removeprefix('Bad CRC-32 for file ')}"
+    elif isinstance(exc, (zipfile.BadZipFile, zlib.error, lzma.LZMAError)):
+        what = f"damaged data: {text}"
+    else:
+        what = f"{type(exc).__qualname__}: {text}"
+    return FMUInputError(f"{path.name}: corrupt FMU archive ({what})")
 
 
 @dataclass

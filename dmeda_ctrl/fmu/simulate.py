@@ -11,10 +11,14 @@ printed.
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import math
 import os
-from collections.abc import Mapping, Sequence
+import re
+import sys
+import tempfile
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -318,25 +322,70 @@ def _run_fmpy(
     solver = solver or "CVode"
 
     def logger(*args: Any) -> None:
-        messages.append(" ".join(str(a) for a in args[-1:]))
+        messages.append(
+            " ".join(a.decode(errors="replace") if isinstance(a, bytes) else str(a) for a in args[-1:])
+        )
 
     try:
-        res = fmpy.simulate_fmu(
-            str(handle.directory),
-            model_description=handle.model_description,
-            start_time=t0,
-            stop_time=stop,
-            solver=solver,
-            step_size=step if me and solver == "Euler" else None,
-            relative_tolerance=tolerance if tolerance is not None else (1e-8 if me else None),
-            output_interval=step,
-            fmi_type="ModelExchange" if me else "CoSimulation",
-            start_values=starts,
-            input=input,
-            output=output,
-            logger=logger,
-        )
+        with _native_stderr_to_exception():
+            res = fmpy.simulate_fmu(
+                str(handle.directory),
+                model_description=handle.model_description,
+                start_time=t0,
+                stop_time=stop,
+                solver=solver,
+                step_size=step if me and solver == "Euler" else None,
+                relative_tolerance=tolerance if tolerance is not None else (1e-8 if me else None),
+                output_interval=step,
+                fmi_type="ModelExchange" if me else "CoSimulation",
+                start_values=starts,
+                input=input,
+                output=output,
+                logger=logger,
+            )
     except Exception as exc:  # noqa: BLE001 - FMPy raises bare Exceptions
         last = f": {messages[-1]}" if messages else ""
-        raise FMUError(f"{handle.path.name}: FMPy simulation failed ({exc}){last}") from None
+        raise FMUError(f"{handle.path.name}: FMPy simulation failed ({_solver_reason(exc)}){last}") from None
     return res
+
+
+#: "in module cvHandleFailure, function /home/runner/work/FMPy/.../cvode.c" of FMPy's CVode errors.
+_SOLVER_PLACE = re.compile(r" in module \w+, function \S+\.c\b")
+
+
+def _solver_reason(exc: BaseException) -> str:
+    """FMPy's error without the solver's internal module and build path."""
+    return _SOLVER_PLACE.sub("", " ".join(str(exc).split()))
+
+
+@contextlib.contextmanager
+def _native_stderr_to_exception() -> Iterator[None]:
+    """Within the block, what native code writes on file descriptor 2 is held back.
+
+    SUNDIALS prints each CVode failure as ``[ERROR][rank 0][<its build path>]...`` before
+    FMPy raises it; the raised error carries the same reason, so on failure those lines are
+    dropped, and on success they are passed on unchanged.
+    """
+    try:
+        saved = os.dup(2)
+    except OSError:  # no file descriptor 2 to redirect
+        saved = -1
+    if saved < 0:
+        yield
+        return
+    with tempfile.TemporaryFile() as held:
+        sys.stderr.flush()
+        os.dup2(held.fileno(), 2)
+        failed = True
+        try:
+            yield
+            failed = False
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            if not failed:
+                held.seek(0)
+                text = held.read(2**16).decode(errors="replace")
+                if text:
+                    sys.stderr.write(text)
