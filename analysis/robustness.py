@@ -165,13 +165,18 @@ def sample_parameters(
     runs : int
         Number of parameter sets.
     sampling : {"lhs", "sobol", "random"}
-        Design of the uniform samples.
+        Design of the uniform samples (``"sobol"``: *runs* a power of 2).
     rng : Generator or int, optional
         The study's generator.
 
     Returns
     -------
     ndarray (runs, n_p)
+
+    Raises
+    ------
+    ConfigError
+        Unknown names or sampling, or ``"sobol"`` with *runs* not a power of 2.
     """
     if sampling not in SAMPLINGS:
         close = difflib.get_close_matches(str(sampling), SAMPLINGS, n=1)
@@ -183,6 +188,12 @@ def sample_parameters(
     if sampling == "lhs":
         u = qmc.LatinHypercube(d, rng=gen).random(runs)
     elif sampling == "sobol":
+        if runs & (runs - 1):  # scipy would warn that the design loses its balance properties
+            lo = 1 << (runs.bit_length() - 1)
+            raise ConfigError(
+                f"sampling 'sobol' needs a power of 2 runs (its balance properties hold only then), "
+                f"got {runs}: use {lo} or {2 * lo} runs, or sampling 'lhs'"
+            )
         u = qmc.Sobol(d, scramble=True, rng=gen).random(runs)
     else:
         u = gen.random((runs, d))

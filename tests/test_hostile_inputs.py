@@ -544,6 +544,7 @@ OPTIONS = [
     C("option", "optimize sphere --algorithm antz --dim 2", 2, "unknown optimizer"),
     C("option", "optimize rosenbrock --dim 1", 2, "rosenbrock needs dim >= 2"),
     C("option", "bench table1 --runs 1 --out o", 2, "--runs must be >= 2"),
+    C("option", "sweep mass=uniform(15,25) --sampling sobol --runs 10 --out o", 2, "needs a power of 2 runs"),
     C("option", "bench table1 --workers 0 --out o", 2, "argument --workers: expected positive integer"),
     C("option", "bench table1 --executor dask --out o", 2, "needs --scheduler"),
     C("option", "bench table1 --scheduler tcp://x:1 --out o", 2, "needs --executor dask"),
@@ -574,6 +575,7 @@ _NUMERIC: list[tuple[str, str, tuple[str, ...]]] = [
     (_PLAN, "--omega-max", ("nan", "inf", "0", "-1")),
     (_PLAN, "--seed", ("-1", "1.5", "abc", "1e400")),
     (_PLAN, "--max-iterations", ("0", "-3", "1.5", "abc")),
+    (_PLAN, "--max-walks", ("0", "-3", "1.5", "abc")),  # was "termination max_evaluations must be ..."
     ("analyse observer", "--beta1", ("nan", "inf", "0", "-1", "abc")),
     ("analyse observer", "--bandwidth", ("nan", "inf", "0", "-1", "abc")),
     ("analyse observer", "--alpha", ("nan", "0", "-1", "abc")),

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import tracemalloc
+import warnings
 
 import numpy as np
 import pytest
@@ -190,3 +191,18 @@ def test_study_output_folder(tmp_path):
     html = (tmp_path / "index.html").read_text()
     assert "data:image/png;base64," in html and "http" not in html.split("<body>")[1]
     assert json.loads((tmp_path / "summary.json").read_text())["runs"] == 5
+
+
+def test_sobol_needs_a_power_of_two_runs():
+    """Instead of scipy's UserWarning ("balance properties of Sobol' points require n to be a
+    power of 2") and an unbalanced design: refused, naming the nearest valid counts."""
+    loop = closed_loop()
+    dists = parse_distributions(SPECS, loop)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(
+            ConfigError, match=r"sampling 'sobol' needs a power of 2 runs .* got 10: use 8 or 16"
+        ):
+            sample_parameters(loop, dists, 10, "sobol", 0)
+        for runs in (1, 2, 16):
+            assert sample_parameters(loop, dists, runs, "sobol", 0).shape == (runs, len(loop.p0))

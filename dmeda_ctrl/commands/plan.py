@@ -107,7 +107,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--max-iterations", type=positive_int, default=None, help="termination: iteration budget"
     )
     parser.add_argument(
-        "--max-walks", type=int, default=None, help="termination: ant walks (PSO-RRT: path constructions)"
+        "--max-walks",
+        type=positive_int,
+        default=None,
+        help="termination: ant walks (PSO-RRT: path constructions)",
     )
     parser.add_argument(
         "--inflate",
