@@ -103,6 +103,8 @@ def h(tmp_path_factory) -> Path:
         "version.scen": "version 2\n" + SCEN_OK,
         "empty.scen": SCEN_HEAD,
         "big.txt": "x" * 5000,
+        "bom.map": b"\xef\xbb\xbf" + LAK.read_bytes(),  # a UTF-8 byte-order mark is just read
+        "bom.scen": b"\xef\xbb\xbf" + (SCEN_HEAD + SCEN_OK).encode(),
         "exits.py": "import sys\n\nsys.exit(0)\n\ndef f():\n    return None\n",
         "exits_in_func.py": "import sys\n\ndef f():\n    sys.exit(3)\n",
     }
@@ -336,6 +338,8 @@ MAPS = [
     C("map", "plan /dev/zero --start 1,1 --goal 2,2", 2, "not a regular file"),
     C("map", "plan {h}/folder --start 1,1 --goal 2,2", 2, "directory"),
     C("map", "plan {h}/missing.map --start 1,1 --goal 2,2", 2, "not found"),
+    C("map", "plan {h}/bom.map --start 1,1 --goal 20,20", 0, "length"),
+    C("map", "plan {h}/lak105d.map --scen {h}/bom.scen --json", 0, '"solved": 1'),
     C("map", "plan {h}/" + "m" * 300 + ".map --start 1,1 --goal 2,2", 2, "File name too long"),
     C(
         "map",

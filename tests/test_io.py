@@ -29,6 +29,7 @@ from dmeda_ctrl.io import (
     output_directory,
     read_bytes_file,
     read_json_file,
+    read_text_file,
     to_jsonable,
     versions,
 )
@@ -433,6 +434,20 @@ def test_read_bytes_file_size_limit(tmp_path, monkeypatch):
     with pytest.raises(ConfigError, match="more than the limit of 1000.*DMEDA_MAX_INPUT_BYTES"):
         read_bytes_file(f)
     assert read_bytes_file(f, limit=5000) == b"x" * 2000
+
+
+def test_a_leading_byte_order_mark_is_dropped(tmp_path):
+    """Saved with a UTF-8 BOM by a Windows editor: the text (a map, TOML, JSON) reads as without;
+    only the leading mark goes, one inside the text stays."""
+    from dmeda_ctrl.config import load_config
+
+    f = tmp_path / "bom.txt"
+    f.write_bytes(b"\xef\xbb\xbftype octile\nx\xef\xbb\xbfy\n")
+    assert read_text_file(f, "map file") == "type octile\nx\ufeffy\n"
+    (tmp_path / "bom.json").write_bytes(b'\xef\xbb\xbf{"a": 1}')
+    assert read_json_file(tmp_path / "bom.json") == {"a": 1}
+    (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf[robot]\nmass = 21.5\n")
+    assert load_config(tmp_path / "bom.toml").robot.mass == 21.5
 
 
 def test_deeply_nested_json_is_not_valid_json(tmp_path):

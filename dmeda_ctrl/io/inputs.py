@@ -79,6 +79,9 @@ def read_text_file(
 ) -> str:
     """:func:`read_bytes_file` decoded as UTF-8 (an undecodable file raises *error*).
 
+    A leading byte-order mark (``EF BB BF``, written by some Windows editors) is dropped, so
+    a map, scenario, configuration or reference file saved with one reads as without it.
+
     Parameters
     ----------
     path : path-like
@@ -96,7 +99,7 @@ def read_text_file(
     """
     data = read_bytes_file(path, what, error, limit)
     try:
-        return data.decode("utf-8")
+        return data.decode("utf-8-sig")
     except UnicodeDecodeError:
         raise error(f"{what} {os.fspath(path)!r} is not UTF-8 text") from None
 
