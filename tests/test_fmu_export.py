@@ -314,7 +314,10 @@ def test_export_compiler_failure_is_fmuerror_and_leaves_nothing(tmp_path, monkey
     from dmeda_ctrl.fmu.export import export_plant_fmu
 
     monkeypatch.setenv("CC", "false")
-    with pytest.raises(FMUError, match="C compiler false failed"):
+    # a compiler that fails silently is said so, not "failed (exit 1):" and nothing
+    with pytest.raises(
+        FMUError, match=r"^C compiler false failed \(exit 1\): it printed nothing \(CC=.*false\); set CC to"
+    ):
         export_plant_fmu(tmp_path / "a.fmu")
     assert not list(tmp_path.iterdir())
 

@@ -382,9 +382,9 @@ def compile_library(main: Path, output: Path) -> Path:
     except (OSError, subprocess.TimeoutExpired) as exc:
         raise FMUError(f"C compiler {cc} could not be run: {exc}") from exc
     if proc.returncode != 0:
-        raise FMUError(
-            f"C compiler {Path(cc).name} failed (exit {proc.returncode}): {_first_error(proc.stderr)}"
-        )
+        said = _first_error(proc.stderr) or _first_error(proc.stdout)
+        reason = said or f"it printed nothing (CC={cc}); set CC to a working C compiler"
+        raise FMUError(f"C compiler {Path(cc).name} failed (exit {proc.returncode}): {reason}")
     return output
 
 
