@@ -225,14 +225,15 @@ def test_warnings_are_one_plain_line_each_and_a_compiler_failure_is_said_once(mo
     ]
 
 
-def test_a_compiler_that_fails_silently_is_named_not_a_question_mark(tmp_path, monkeypatch, capsys):
-    """CC=/bin/false (exit 1, no output): one warning naming it, the run completes (exit 0)."""
+def test_a_compiler_that_fails_silently_is_named_not_a_question_mark(tmp_path, monkeypatch, cli):
+    """CC=/bin/false (exit 1, no output): one warning naming it, the run completes (exit 0).
+    In a subprocess: the fallbacks it causes (NumPy metrics...) are remembered per process."""
     monkeypatch.setenv("DMEDA_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setenv("CC", "/bin/false")
-    assert main(["track", "--duration", "0.3", "--dt", "0.0013", "--json"]) == 0
-    out, err = capsys.readouterr()
-    assert json.loads(out)["position_error_max"] >= 0
-    assert err.splitlines() == [
+    proc = cli("track", "--duration", "0.3", "--dt", "0.0013", "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["position_error_max"] >= 0
+    assert proc.stderr.splitlines() == [
         "dmeda track: warning: compiled code unavailable (compilation failed: /bin/false exited with "
         "status 1 and printed nothing); running slower without it (set CC to a working C compiler)"
     ]
