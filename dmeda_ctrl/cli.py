@@ -45,7 +45,7 @@ import traceback
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from types import FrameType, ModuleType
-from typing import Any, NoReturn
+from typing import Any, NoReturn, TextIO
 
 from ._version import __version__
 from .errors import CompilerWarning, DmedaError, is_input_error
@@ -456,7 +456,14 @@ def _plain_warnings(prog: str) -> Iterator[None]:
     """Within the block, each distinct warning is one line ``prog: warning: ...`` on stderr."""
     shown: set[str] = set()
 
-    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int, *_: Any) -> None:
+    def show(
+        message: Warning | str,
+        category: type[Warning],
+        filename: str,
+        lineno: int,
+        file: TextIO | None = None,
+        line: str | None = None,
+    ) -> None:
         key, text = _warning_text(message)
         if key not in shown:
             shown.add(key)

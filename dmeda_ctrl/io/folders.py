@@ -111,8 +111,11 @@ def _marker_record(folder: Path) -> _Record | None:
 
 
 def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
     with open(path, "rb") as f:
-        return hashlib.file_digest(f, "sha256").hexdigest()
+        for block in iter(lambda: f.read(2**20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def _unchanged(path: Path, recorded: tuple[int, str]) -> bool:
