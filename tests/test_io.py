@@ -436,6 +436,19 @@ def test_read_bytes_file_size_limit(tmp_path, monkeypatch):
     assert read_bytes_file(f, limit=5000) == b"x" * 2000
 
 
+def test_a_name_at_the_file_system_limit_is_writable(tmp_path):
+    """255 characters is a legal name: its temporary must not exceed the limit (it did, with
+    the whole name inside '.NAME.dmeda-tmp-PID-XXXX.SUFFIX'); one more is a plain refusal."""
+    target = tmp_path / ("c" * 251 + ".csv")
+    atomic_write_text(target, "x")
+    assert target.read_text() == "x" and _names(tmp_path) == [target.name]
+    with output_directory(tmp_path / ("d" * 255), "dmeda test") as tmp:
+        (tmp / "a.txt").write_text("a")
+    assert (tmp_path / ("d" * 255) / "a.txt").is_file()
+    with pytest.raises(OutputPathError, match="File name too long"):
+        atomic_write_text(tmp_path / ("e" * 256), "x")
+
+
 def test_a_leading_byte_order_mark_is_dropped(tmp_path):
     """Saved with a UTF-8 BOM by a Windows editor: the text (a map, TOML, JSON) reads as without;
     only the leading mark goes, one inside the text stays."""

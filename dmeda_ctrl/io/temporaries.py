@@ -1,7 +1,8 @@
 """Temporaries of output writes: their names, the cleaning of those left by killed runs, error texts.
 
 A temporary carries the PID of the process that made it: ``.NAME.dmeda-tmp-PID-XXXX[.SUFFIX]``
-(a file or folder being written), ``.NAME.dmeda-old-PID`` (the previous ``NAME`` while it is
+(a file or folder being written; NAME cut to its first 120 characters, so that a target
+named up to the file system's limit stays writable), ``.NAME.dmeda-old-PID`` (the previous ``NAME`` while it is
 being replaced), ``dmeda_fmu_PID_*`` (an FMU extraction folder in the temporary directory).
 Entries of the current user whose process no longer runs are cleaned by the next write
 beside them (or by the next ``dmeda`` run, for the FMU folders).  Errors while writing name
@@ -167,8 +168,13 @@ def clean_stale_fmu_folders(folder: _PathLike | None = None) -> list[Path]:
     return removed
 
 
+#: Characters of the target's name kept in a temporary's name: with the ``.dmeda-tmp-PID-XXXX``
+#: around it, a target named up to the file system's 255 stays writable.
+_TEMP_NAME_KEPT = 120
+
+
 def _temp_prefix(target: Path) -> str:
-    return f".{target.name}.dmeda-tmp-{os.getpid()}-"
+    return f".{target.name[:_TEMP_NAME_KEPT]}.dmeda-tmp-{os.getpid()}-"
 
 
 def _old_name(target: Path) -> Path:
