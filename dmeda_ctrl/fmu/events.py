@@ -35,6 +35,7 @@ from dmeda_ctrl.errors import FMUInputError, SimulationError
 from dmeda_ctrl.models.integrators import rk4_numeric
 
 from .adapter import EventInfo, FMUAdapter, FMUStop
+from .simulate import solver_reason
 
 __all__ = ["ContinuousPart", "FMUPart", "MEIntegrator", "SOLVERS", "crossed"]
 
@@ -489,6 +490,7 @@ class _CVode:
             relativeTolerance=tolerance,
             maxNumSteps=100_000,
         )
+        _quiet_sundials(self.solver)
 
     def reset(self, t: float) -> None:
         self.x = self.part.states()
@@ -498,8 +500,24 @@ class _CVode:
         try:
             state_event, _, t_reached = self.solver.step(t, target)
         except RuntimeError as exc:
-            raise SimulationError(f"CVODE failed at t = {t:.6g} s ({exc})") from None
+            raise SimulationError(f"CVODE failed at t = {t:.6g} s ({solver_reason(exc)})") from None
         return bool(state_event), float(t_reached)
+
+
+def _quiet_sundials(solver: Any) -> None:
+    """Drop SUNDIALS' default error handler, which prints each failure on stderr with its
+    build path (``[ERROR][rank 0][/home/runner/work/FMPy/...]``); FMPy's own handler, whose
+    text the raised error carries, is pushed back."""
+    from ctypes import c_int
+
+    from fmpy.sundials import sundials_context as context
+
+    clear = getattr(context.sundials_core, "SUNContext_ClearErrHandlers", None)
+    if clear is None:
+        return
+    clear.argtypes, clear.restype = [context.SUNContext], c_int
+    if clear(solver.sunctx) == 0:
+        context.SUNContext_PushErrHandler(solver.sunctx, solver.ehfun_, None)
 
 
 class _NoInput:

@@ -345,7 +345,7 @@ def _run_fmpy(
             )
     except Exception as exc:  # noqa: BLE001 - FMPy raises bare Exceptions
         last = f": {messages[-1]}" if messages else ""
-        raise FMUError(f"{handle.path.name}: FMPy simulation failed ({_solver_reason(exc)}){last}") from None
+        raise FMUError(f"{handle.path.name}: FMPy simulation failed ({solver_reason(exc)}){last}") from None
     return res
 
 
@@ -353,8 +353,19 @@ def _run_fmpy(
 _SOLVER_PLACE = re.compile(r" in module \w+, function \S+\.c\b")
 
 
-def _solver_reason(exc: BaseException) -> str:
-    """FMPy's error without the solver's internal module and build path."""
+def solver_reason(exc: BaseException) -> str:
+    """FMPy's error without the solver's internal module and build path.
+
+    Parameters
+    ----------
+    exc : BaseException
+        The error FMPy raised.
+
+    Returns
+    -------
+    str
+        Its text, ``" in module cvHandleFailure, function <path>/cvode.c"`` removed.
+    """
     return _SOLVER_PLACE.sub("", " ".join(str(exc).split()))
 
 
