@@ -160,7 +160,7 @@ def test_robot_sweep_marks_the_recommendation_and_floors_tiny_errors(capsys):
     [
         (("loop", "--model", f"{PLANTS}:nothere"), "no function 'nothere'"),
         (("loop", "--model", f"{PLANTS}:raises"), "raises() failed: RuntimeError: no model today"),
-        (("loop", "--model", f"{PLANTS}:exits"), "exits() failed: called sys.exit(3)"),
+        (("loop", "--model", f"{PLANTS}:exits"), "exits() failed: it called sys.exit(3)"),
         (("loop", "--model", f"{PLANTS}:wrong_type"), "must return a model with ode() and layouts"),
         (("loop", *MSD[:3], "posx", *MSD[4:]), "--output 'posx': the model has no state 'posx'"),
         (

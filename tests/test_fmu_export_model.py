@@ -183,6 +183,12 @@ def as_tuple():
 
 def broken():
     raise RuntimeError("boom")
+
+
+def exits():
+    import sys
+
+    sys.exit(0)
 """
 
 
@@ -221,6 +227,12 @@ def test_cli_exports_a_model_file(cli, tmp_path):
         ("{dir}/my_model.py:as_tuple", "parameters: no default value for 'a'"),
         ("{dir}/my_model.py", "--model must be FILE.py:FUNC"),
         ("{dir}/my_model.txt:pendulum", "must be a .py file"),
+        # sys.exit() in user code is a failed model file, not a successful run without an FMU
+        ("{dir}/my_model.py:exits", r"my_model.py:exits\(\) failed: it called sys.exit\(0\)"),
+        (
+            "{dir}/exits_at_import.py:pendulum",
+            r"exits_at_import.py: running the file failed: it called sys.exit\(0\)",
+        ),
     ],
 )
 def test_cli_model_bad_input_exits_2(cli, tmp_path, model, message):
@@ -228,8 +240,39 @@ def test_cli_model_bad_input_exits_2(cli, tmp_path, model, message):
 
     (tmp_path / "my_model.py").write_text(_MODEL_FILE)
     (tmp_path / "my_model.txt").write_text(_MODEL_FILE)
+    (tmp_path / "exits_at_import.py").write_text("import sys\n\nsys.exit(0)\n" + _MODEL_FILE)
     out = tmp_path / "x.fmu"
     proc = cli("fmu", "export", "--model", model.format(dir=tmp_path), "--out", str(out))
     assert proc.returncode == 2, proc.stderr
     assert re.search(message, proc.stderr) and len(proc.stderr.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_a_model_whose_derivative_is_nan_fails_in_one_plain_line(tmp_path, capfd):
+    """CVode on a NaN derivative: one line naming the solver's reason, without SUNDIALS' own
+    '[ERROR][rank 0][<FMPy's build path>]' line on file descriptor 2 or the path in the error."""
+    from dmeda_ctrl.cli import main
+    from dmeda_ctrl.fmu import export_model
+
+    x, u, p = ca.SX.sym("x"), ca.SX.sym("u"), ca.SX.sym("p")
+    ode = ca.Function("ode", [x, u, p], [ca.sqrt(p - 2) * x + u])  # sqrt(-1): NaN
+    names = {"states": ["x"], "inputs": ["u"], "parameters": ["a"], "start": {"a": 1.0, "x": 1.0}}
+    fmu = tmp_path / "nan.fmu"
+    assert export_model(ode, fmu, **names).problems == ()
+    capfd.readouterr()
+    for timeout in ("0", "60"):  # in this process, and in the wall-limited child
+        assert main(["fmu", "simulate", str(fmu), "--duration", "1", "--timeout", timeout]) == 1
+        err = capfd.readouterr().err
+        assert len(err.splitlines()) == 1, err
+        assert err.startswith(
+            "dmeda fmu: error: nan.fmu: FMPy simulation failed (CVode error (code -4): At t = 0"
+        )
+        assert "[ERROR]" not in err and "cvode.c" not in err and "corrector convergence test failed" in err
+    # the co-simulation master's CVODE (a system of this one FMU): the same, one line
+    system = tmp_path / "nan.toml"
+    system.write_text('[fmus]\nm = "nan.fmu"\n\n[simulation]\nstep = 1e-2\nduration = 0.5\n')
+    assert main(["fmu", "cosim", "--system", str(system), "--solver", "cvode"]) == 1
+    err = capfd.readouterr().err
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("dmeda fmu: error: CVODE failed at t = 0 s (CVode error (code -4): At t = 0")
+    assert "[ERROR]" not in err and "cvode.c" not in err

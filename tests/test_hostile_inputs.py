@@ -13,6 +13,7 @@ whole table runs in seconds.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
@@ -102,6 +103,10 @@ def h(tmp_path_factory) -> Path:
         "version.scen": "version 2\n" + SCEN_OK,
         "empty.scen": SCEN_HEAD,
         "big.txt": "x" * 5000,
+        "bom.map": b"\xef\xbb\xbf" + LAK.read_bytes(),  # a UTF-8 byte-order mark is just read
+        "bom.scen": b"\xef\xbb\xbf" + (SCEN_HEAD + SCEN_OK).encode(),
+        "exits.py": "import sys\n\nsys.exit(0)\n\ndef f():\n    return None\n",
+        "exits_in_func.py": "import sys\n\ndef f():\n    sys.exit(3)\n",
     }
     for name, content in files.items():
         path = d / name
@@ -120,7 +125,34 @@ def _user_folder(t: Path) -> None:
     (t / "out" / "thesis.tex").write_text("precious")
 
 
+def _marker(files: dict[str, str]) -> str:
+    """A marker as dmeda writes it, recording *files* (name -> the content dmeda wrote)."""
+    recorded = {
+        name: {"bytes": len(text.encode()), "sha256": hashlib.sha256(text.encode()).hexdigest()}
+        for name, text in files.items()
+    }
+    return json.dumps({"command": "dmeda demo", "files": recorded, "folders": []})
+
+
 def _dmeda_folder(t: Path) -> None:
+    (t / "out").mkdir()
+    (t / "out" / "summary.json").write_text("{}")
+    (t / "out" / OUTPUT_MARKER).write_text(_marker({"summary.json": "{}"}))
+
+
+def _dmeda_folder_edited(t: Path) -> None:
+    _dmeda_folder(t)
+    (t / "out" / "summary.json").write_text('{"notes": "the user\'s"}')
+
+
+def _copied_marker(t: Path) -> None:
+    """The user's folder with a file named like dmeda's and a marker copied from dmeda output."""
+    (t / "out").mkdir()
+    (t / "out" / "summary.json").write_text('{"mine": true}')
+    (t / "out" / OUTPUT_MARKER).write_text(_marker({"summary.json": "{}"}))
+
+
+def _legacy_dmeda_folder(t: Path) -> None:
     (t / "out").mkdir()
     (t / "out" / "summary.json").write_text("{}")
     (t / "out" / OUTPUT_MARKER).write_text('{"command": "dmeda demo", "files": ["summary.json"]}')
@@ -148,14 +180,26 @@ def _existing_plot(t: Path) -> None:
     (t / "p.png").write_text("the user's earlier figure")
 
 
+def _foreign_cache(t: Path) -> None:
+    """A shared cache folder ("cache") holding another project's numba kernels."""
+    other = t / "cache" / "numba" / ("otherproject_" + "0" * 40)
+    other.mkdir(parents=True)
+    (other / "kernel.f-3.py311.nbi").write_bytes(b"index")
+    (other / "kernel.f-3.py311.1.nbc").write_bytes(b"data")
+
+
 SETUPS: dict[str, Callable[[Path], None]] = {
     "user": _user_folder,
     "dmeda": _dmeda_folder,
     "dmeda+user": _dmeda_folder_with_user_file,
+    "dmeda edited": _dmeda_folder_edited,
+    "copied marker": _copied_marker,
+    "legacy": _legacy_dmeda_folder,
     "file": _existing_file,
     "symlink": _symlink,
     "sub": _subfolder,
     "plot": _existing_plot,
+    "foreign cache": _foreign_cache,
 }
 
 
@@ -188,6 +232,11 @@ _FOLDER_CASES = [
     ("user", "out", "--force", "not written by dmeda"),
     ("dmeda", "out", "", "pass --force"),
     ("dmeda+user", "out", "--force", "files dmeda did not write (notes.txt)"),
+    ("dmeda edited", "out", "--force", "'summary.json' was changed since dmeda wrote it"),
+    ("copied marker", "out", "--force", "'summary.json' was changed since dmeda wrote it"),
+    ("legacy", "out", "--force", "earlier dmeda version that did not record what it wrote"),
+    (None, "a" * 300, "", "File name too long"),
+    (None, "/".join(["b" * 200] * 30), "--force", "File name too long"),
     ("file", "out", "", "exists and is not a folder"),
     ("file", "out/sub", "--force", "is not a folder"),
     ("symlink", "out", "--force", "symbolic link"),
@@ -289,6 +338,9 @@ MAPS = [
     C("map", "plan /dev/zero --start 1,1 --goal 2,2", 2, "not a regular file"),
     C("map", "plan {h}/folder --start 1,1 --goal 2,2", 2, "directory"),
     C("map", "plan {h}/missing.map --start 1,1 --goal 2,2", 2, "not found"),
+    C("map", "plan {h}/bom.map --start 1,1 --goal 20,20", 0, "length"),
+    C("map", "plan {h}/lak105d.map --scen {h}/bom.scen --json", 0, '"solved": 1'),
+    C("map", "plan {h}/" + "m" * 300 + ".map --start 1,1 --goal 2,2", 2, "File name too long"),
     C(
         "map",
         "plan {h}/lak105d.map --start 1,1 --goal 2,2",
@@ -320,6 +372,68 @@ FILES = [
         2,
         "nested too deeply",
     ),
+]
+
+CACHE = [
+    C("cache", "cache info", 2, "DMEDA_CACHE_DIR '", env={"DMEDA_CACHE_DIR": "{h}/big.txt"}),
+    C("cache", "track --duration 0.5", 2, "big.txt' is not a folder", env={"DMEDA_CACHE_DIR": "{h}/big.txt"}),
+    # the compile cache is warm (or not): an invalid cap is refused either way
+    C(
+        "cache",
+        "track --duration 0.5",
+        2,
+        "DMEDA_CACHE_MAX_BYTES must be an integer",
+        env={"DMEDA_CACHE_MAX_BYTES": "lots"},
+    ),
+    C("cache", "cache info", 2, "DMEDA_CACHE_MAX_BYTES must be >= 0", env={"DMEDA_CACHE_MAX_BYTES": "-1"}),
+    # exit 0, and another project's kernels in the shared folder are all still there
+    C("cache", "cache clear", 0, "removed 0 files", setup="foreign cache", env={"DMEDA_CACHE_DIR": "cache"}),
+]
+
+MODEL_EXPORT = [
+    # sys.exit() in a model file is a failed model file (it ended the run with exit 0, no FMU)
+    C(
+        "model export",
+        "fmu export --model {h}/exits.py:f --out x.fmu",
+        2,
+        "exits.py: running the file failed: it called sys.exit(0)",
+    ),
+    C(
+        "model export",
+        "fmu export --model {h}/exits_in_func.py:f --out x.fmu",
+        2,
+        "f() failed: it called sys.exit(3)",
+    ),
+    # options the chosen kind would ignore are refused
+    C(
+        "model export",
+        "fmu export --kind controller --disturbance square --out x.fmu",
+        2,
+        "--disturbance applies to --kind closed-loop",
+    ),
+    C(
+        "model export",
+        "fmu export --kind plant --disturbance none --out x.fmu",
+        2,
+        "--disturbance applies to --kind closed-loop",
+    ),
+    C(
+        "model export",
+        "fmu export --kind plant --reference line --out x.fmu",
+        2,
+        "--reference applies to --kind closed-loop or controller",
+    ),
+    C(
+        "model export",
+        "fmu export --model {h}/exits.py:f --kind plant --out x.fmu",
+        2,
+        "goes with --kind model",
+    ),
+]
+
+SIGNALS = [
+    C("signal", "track --delay-signal command", 2, "--delay-signal needs --delay SECONDS > 0"),
+    C("signal", "track --delay-signal torque --delay 0", 2, "--delay-signal needs --delay"),
 ]
 
 SCENARIOS = [
@@ -434,6 +548,7 @@ OPTIONS = [
     C("option", "optimize sphere --algorithm antz --dim 2", 2, "unknown optimizer"),
     C("option", "optimize rosenbrock --dim 1", 2, "rosenbrock needs dim >= 2"),
     C("option", "bench table1 --runs 1 --out o", 2, "--runs must be >= 2"),
+    C("option", "sweep mass=uniform(15,25) --sampling sobol --runs 10 --out o", 2, "needs a power of 2 runs"),
     C("option", "bench table1 --workers 0 --out o", 2, "argument --workers: expected positive integer"),
     C("option", "bench table1 --executor dask --out o", 2, "needs --scheduler"),
     C("option", "bench table1 --scheduler tcp://x:1 --out o", 2, "needs --executor dask"),
@@ -464,6 +579,7 @@ _NUMERIC: list[tuple[str, str, tuple[str, ...]]] = [
     (_PLAN, "--omega-max", ("nan", "inf", "0", "-1")),
     (_PLAN, "--seed", ("-1", "1.5", "abc", "1e400")),
     (_PLAN, "--max-iterations", ("0", "-3", "1.5", "abc")),
+    (_PLAN, "--max-walks", ("0", "-3", "1.5", "abc")),  # was "termination max_evaluations must be ..."
     ("analyse observer", "--beta1", ("nan", "inf", "0", "-1", "abc")),
     ("analyse observer", "--bandwidth", ("nan", "inf", "0", "-1", "abc")),
     ("analyse observer", "--alpha", ("nan", "0", "-1", "abc")),
@@ -491,7 +607,19 @@ NUMERIC = [
     for value in values
 ]
 
-CLI_CASES: list[Case] = OUTPUT_FOLDERS + OUTPUT_FILES + LIMITS + MAPS + FILES + SCENARIOS + OPTIONS + NUMERIC
+CLI_CASES: list[Case] = (
+    OUTPUT_FOLDERS
+    + OUTPUT_FILES
+    + LIMITS
+    + MAPS
+    + FILES
+    + CACHE
+    + MODEL_EXPORT
+    + SIGNALS
+    + SCENARIOS
+    + OPTIONS
+    + NUMERIC
+)
 
 _TEMP = re.compile(r"\.dmeda-(tmp|old)-")
 
@@ -511,8 +639,10 @@ def _snapshot(folder: Path) -> dict[str, bytes | None]:
 def test_cli_case(case, h, tmp_path, monkeypatch, capsys):
     for key in ("DMEDA_MAX_SAMPLES", "DMEDA_MAX_CELLS", "DMEDA_MAX_INPUT_BYTES"):
         monkeypatch.delenv(key, raising=False)
+    for key in ("DMEDA_CACHE_MAX_BYTES",):
+        monkeypatch.delenv(key, raising=False)
     for key, value in case.env.items():
-        monkeypatch.setenv(key, value)
+        monkeypatch.setenv(key, value.replace("{h}", str(h)))
     if case.setup:
         SETUPS[case.setup](tmp_path)
     before = _snapshot(tmp_path)
@@ -775,5 +905,7 @@ def test_table_covers_every_class():
         "scenario",
         "option",
         "numeric option",
+        "cache",
+        "model export",
     ):
         assert counts.get(cls, 0) >= 5, counts

@@ -368,3 +368,16 @@ def test_transaction_ends_with_its_block(tmp_path):
     atomic_write_text(a, "direct again")
     assert a.read_text() == "direct again"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]
+
+
+def test_a_name_at_the_file_system_limit_is_writable(tmp_path):
+    """255 characters is a legal name: its temporary must not exceed the limit (it did, with
+    the whole name inside '.NAME.dmeda-tmp-PID-XXXX.SUFFIX'); one more is a plain refusal."""
+    target = tmp_path / ("c" * 251 + ".csv")
+    atomic_write_text(target, "x")
+    assert target.read_text() == "x" and _names(tmp_path) == [target.name]
+    with output_directory(tmp_path / ("d" * 255), "dmeda test") as tmp:
+        (tmp / "a.txt").write_text("a")
+    assert (tmp_path / ("d" * 255) / "a.txt").is_file()
+    with pytest.raises(OutputPathError, match="File name too long"):
+        atomic_write_text(tmp_path / ("e" * 256), "x")

@@ -151,3 +151,17 @@ def test_deeply_nested_json_is_not_valid_json(tmp_path):
     f.write_text('{"a": ')
     with pytest.raises(ConfigError, match=r"JSON file '.*x.json' is not valid JSON: .* line 1"):
         read_json_file(f)
+
+
+def test_a_leading_byte_order_mark_is_dropped(tmp_path):
+    """Saved with a UTF-8 BOM by a Windows editor: the text (a map, TOML, JSON) reads as without;
+    only the leading mark goes, one inside the text stays."""
+    from dmeda_ctrl.config import load_config
+
+    f = tmp_path / "bom.txt"
+    f.write_bytes(b"\xef\xbb\xbftype octile\nx\xef\xbb\xbfy\n")
+    assert read_text_file(f, "map file") == "type octile\nx\ufeffy\n"
+    (tmp_path / "bom.json").write_bytes(b'\xef\xbb\xbf{"a": 1}')
+    assert read_json_file(tmp_path / "bom.json") == {"a": 1}
+    (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf[robot]\nmass = 21.5\n")
+    assert load_config(tmp_path / "bom.toml").robot.mass == 21.5
