@@ -91,7 +91,7 @@ def test_parameters_without_defaults_are_named_and_settable():
     [
         ("nothere", r"--model plants.py: no function 'nothere'; did you mean|functions:"),
         ("raises", r"plants.py:raises\(\) failed: RuntimeError: no model today"),
-        ("exits", r"plants.py:exits\(\) failed: called sys.exit\(3\)"),
+        ("exits", r"plants.py:exits\(\) failed: it called sys.exit\(3\)"),
         ("wrong_type", r"plants.py:wrong_type\(\) must return a model with ode\(\).*got int"),
     ],
 )
@@ -103,9 +103,9 @@ def test_a_bad_model_file_is_one_model_error(func, match):
 def test_sys_exit_at_import_is_a_failed_model_file(tmp_path):
     f = tmp_path / "bye.py"
     f.write_text("import sys\nsys.exit('bye')\n")
-    with pytest.raises(ModelError, match=r"bye.py: running the file failed: called sys.exit\('bye'\)"):
+    with pytest.raises(ModelError, match=r"bye.py: running the file failed: it called sys.exit\('bye'\)"):
         run_model_file(f"{f}:model")
-    with pytest.raises(FMUInputError, match=r"running the file failed: called sys.exit"):
+    with pytest.raises(FMUInputError, match=r"running the file failed: it called sys.exit"):
         load_model(f"{f}:model")  # fmu's loader is the same one
 
 
