@@ -10,6 +10,8 @@ reference    line / circle / table reference trajectories, reference files
 disturbance  time-varying disturbance profiles and the CLI specs
 eso          linear and ``fal`` extended state observer (paper Eq. 9-11), ESO design of any order
 adrc         linear ADRC around any ode(x, u, p) model
+loop_run     any loop's set-point step and input disturbance (``track --model``)
+loop_metrics step-response metrics of any loop (rise/settling time, overshoot, IAE/ITAE)
 kinematic    Kanayama kinematic controller and its exact time derivative (paper Eq. 12)
 velocity     pluggable velocity-controller interface and registry
 baselines    the paper's baselines PSO-GA-PID, ACO-NN, GA-SMC
@@ -58,6 +60,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "mechanics": ("MechanicalModel", "christoffel_matrix", "lagrange_terms", "kkt_solution"),
     "derivation": ("DerivedRobotModel", "derive_robot"),
     "adrc": ("ADRCLoop", "ADRCSimulation", "adrc_controller", "controller_gains"),
+    "loop_run": ("InputDisturbance", "LoopSimulation", "simulate_loop"),
+    "loop_metrics": ("StepMetrics", "step_metrics"),
     "reference": (
         "REFERENCE_NAMES",
         "TABLE_KEYS",

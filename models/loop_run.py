@@ -149,7 +149,13 @@ class InputDisturbance:
         return DisturbancePart(self.kind, 0, self.amplitude, time=0.0, period=float(self.period or 0.0))
 
     def describe(self) -> str:
-        """``NAME:KIND:AMPLITUDE[:PERIOD]`` with the numbers as given."""
+        """The disturbance as a ``--disturbance`` string.
+
+        Returns
+        -------
+        str
+            ``NAME:KIND:AMPLITUDE[:PERIOD]``.
+        """
         tail = "" if self.period is None else f":{self.period:g}"
         return f"{self.name}:{self.kind}:{self.amplitude:g}{tail}"
 

@@ -211,3 +211,102 @@ def test_track_bad_config_file_exits_2(cli, tmp_path):
     cfg.write_text("[eso]\nbeta1 = nan\nbeta2 = 1.0\n")
     proc = cli("track", "--config", str(cfg), "--duration", "1")
     assert proc.returncode == 2 and "beta1 must be finite" in proc.stderr
+
+
+def test_track_model_robot_is_the_default_model_bitwise(cli):
+    """``--model robot`` (the default) gives the same JSON as the dedicated robot path."""
+    args = ("track", "--reference", "line", "--duration", "2", "--initial-offset", "0.2", "--json")
+    plain, robot = cli(*args), cli(*args, "--model", "robot")
+    assert plain.returncode == 0 and robot.returncode == 0, plain.stderr + robot.stderr
+    a, b = json.loads(plain.stdout), json.loads(robot.stdout)
+    a.pop("wall_time_s"), b.pop("wall_time_s")
+    assert a == b and a["disturbance"] == "constant" and a["controller"] == "dme-da"
+
+
+def test_track_model_cartpole_setpoint_disturbance_csv_plot(cli, tmp_path):
+    png, csv = tmp_path / "m.png", tmp_path / "m.csv"
+    proc = cli(
+        "track",
+        "--model",
+        "cartpole",
+        "--setpoint",
+        "0.5",
+        "--disturbance",
+        "F:step:0.2",
+        "--duration",
+        "6",
+        "--dt",
+        "2e-3",
+        "--csv",
+        str(csv),
+        "--plot",
+        str(png),
+        "--json",
+    )
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    assert data["diverged"] is False and data["model"] == "cartpole" and data["setpoint"] == 0.5
+    assert data["disturbance"] == "F:step:0.2" and data["control_input"] == "F"
+    for key in ("rise_time_s", "settling_time_s", "overshoot_percent", "iae", "itae", "control_effort"):
+        assert isinstance(data[key], float) and data[key] >= 0.0
+    # the step on F enters the plant: the ESO's error starts at b·d = 0.2 / M
+    assert data["estimation_error_max"] == pytest.approx(0.2, rel=1e-6)
+    assert abs(data["final_error"]) < 0.02 and set(data["final_state"]) >= {"x", "theta", "eso_z3"}
+    table = np.genfromtxt(csv, delimiter=",", names=True)
+    assert table.dtype.names[:3] == ("time", "x", "theta") and "F_disturbance" in table.dtype.names
+    assert table.size == 3001 and table["time"][-1] == pytest.approx(6.0)
+    assert table["x"][-1] == pytest.approx(data["final_state"]["x"], abs=1e-9)
+    assert np.all(table["F_disturbance"] == 0.2) and png.stat().st_size > 10_000
+
+
+def test_track_model_diverged_exits_1_without_files(cli, tmp_path):
+    png, csv = tmp_path / "m.png", tmp_path / "m.csv"
+    proc = cli(
+        "track",
+        "--model",
+        "cartpole",
+        "--setpoint",
+        "1",
+        "--dt",
+        "0.5",
+        "--plot",
+        str(png),
+        "--csv",
+        str(csv),
+        "--json",
+    )
+    assert proc.returncode == 1
+    data = json.loads(proc.stdout)
+    assert data["diverged"] is True and "RK4 is unstable" in data["reason"] and data["diverged_at_s"] == 0.0
+    err = proc.stderr.strip().splitlines()
+    assert (
+        len(err) == 1
+        and err[0].startswith("dmeda track: error: diverged at t = 0 s")
+        and "try --dt" in err[0]
+    )
+    assert not png.exists() and not csv.exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--model", "cartpole", "--disturbance", "Fx:step:1"], "no input 'Fx'; did you mean 'F'?"),
+        (["--model", "cartpole", "--disturbance", "F:ramp:1"], "unknown kind 'ramp'"),
+        (["--model", "cartpole", "--disturbance", "F:square:1"], "a square needs a period"),
+        (["--model", "cartpole", "--disturbance", "F:sine:1:-1"], "period must be > 0"),
+        (["--model", "cartpole", "--reference", "line"], "--reference line is an option of the robot model"),
+        (["--model", "cartpole", "--no-eso"], "--no-eso is an option of the robot model"),
+        (["--model", "cartpole", "--eso-bandwidth", "5"], "--eso-bandwidth 5.0 is an option of the robot"),
+        (["--model", "cartpole", "--method", "cvodes"], "--method cvodes is an option of the robot model"),
+        (["--model", "cartpole", "--setpoint", "nan"], "--setpoint must be finite"),
+        (["--setpoint", "1"], "--setpoint is an option of a --model loop"),
+        (["--disturbance", "F:step:1"], "is for a --model loop; the robot's are none, constant, square"),
+        (["--disturbance", "sqaure"], "unknown disturbance 'sqaure'; did you mean 'square'?"),
+    ],
+)
+def test_track_model_bad_input_exits_2_one_line_nothing_written(cli, tmp_path, args, message):
+    csv = tmp_path / "m.csv"
+    proc = cli("track", "--duration", "1", *args, "--csv", str(csv))
+    err = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(err) == 1 and message in err[0], proc.stderr
+    assert proc.stdout == "" and not csv.exists()

@@ -5,6 +5,15 @@ Examples::
     dmeda track --reference circle --controller dme-da --json
     dmeda track --reference line --disturbance square --duration 300 --eso-beta1 160 --eso-beta2 110
     dmeda track --reference plan.json --noise 0.2 --seed 1 --plot tracking.png
+    dmeda track --model cartpole --setpoint 0.5 --disturbance F:step:0.2 --csv run.csv --json
+    dmeda track --model motor.py:motor --output theta --b0 50 --controller-bandwidth 20 \
+        --setpoint 1 --disturbance load:square:0.1:2
+
+With ``--model`` other than ``robot`` (the default) the loop of the model
+(:func:`dmeda_ctrl.models.entry.resolve_model`) runs from its operating point with the
+reference stepped to ``--setpoint`` at t = 0 and a ``--disturbance NAME:KIND:AMPLITUDE[:PERIOD]``
+on one of its inputs (:func:`dmeda_ctrl.models.loop_run.simulate_loop`); the robot's own
+options (``--reference``, ``--controller``, the ESO gains ...) are options of the robot model.
 """
 
 from __future__ import annotations
@@ -21,10 +30,31 @@ from ..config import ESOGains
 from ..errors import ConfigError, DivergenceError
 from ..limits import check_limit
 from . import config_from_args
+from .model_options import add_model_arguments, is_robot_args, model_from_args
 
 HELP = "simulate closed-loop trajectory tracking (DME-DA or a baseline) and report the errors"
 
 _DEFAULT_DURATION = 30.0
+#: Simulated time of a ``--model`` loop without ``--duration`` [s].
+_DEFAULT_MODEL_DURATION = 10.0
+
+#: The robot model's options and their defaults (``None`` on the command line: not given).
+_ROBOT_OPTIONS = {
+    "reference": "circle",
+    "controller": "dme-da",
+    "disturbance": "constant",
+    "noise": 0.0,
+    "delay": 0.0,
+    "delay_signal": "torque",
+    "torque_limit": None,
+    "eso_beta1": None,
+    "eso_beta2": None,
+    "eso_bandwidth": None,
+    "no_eso": False,
+    "initial_offset": 0.0,
+    "seed": 0,
+    "method": "rk4",
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,6 +68,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _add_scenario_arguments(parser)
     _add_eso_arguments(parser)
     _add_run_arguments(parser)
+    add_model_arguments(parser)
+    parser.add_argument(
+        "--setpoint",
+        type=float,
+        default=None,
+        metavar="VALUE",
+        help="--model: step of the loop's reference to VALUE at t = 0 (default: no step)",
+    )
 
 
 def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
@@ -45,13 +83,13 @@ def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     add_input_file(
         parser,
         "--reference",
-        default="circle",
+        default=None,
         metavar="line|circle|PATH.json",
         help="reference trajectory (default: circle)",
     )
     parser.add_argument(
         "--controller",
-        default="dme-da",
+        default=None,
         metavar="NAME",
         help="velocity controller: dme-da (default), pso-ga-pid, aco-nn, ga-smc",
     )
@@ -64,29 +102,30 @@ def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--disturbance",
-        default="constant",
-        choices=("none", "constant", "square"),
-        help="none, the paper's constant disturbance (default), or constant + the "
-        "±10 m/s² / 100 s square wave on the v channel",
+        default=None,
+        metavar="none|constant|square|NAME:KIND:A[:T]",
+        help="robot: none, the paper's constant disturbance (default), or constant + the "
+        "±10 m/s² / 100 s square wave on the v channel; --model: NAME:step|square|sine:AMPLITUDE[:PERIOD] "
+        "on the input NAME (the control input's disturbance enters the plant)",
     )
     parser.add_argument(
         "--noise",
         type=float,
-        default=0.0,
+        default=None,
         metavar="FRACTION",
         help="multiplicative uniform noise on the measured velocities (e.g. 0.2)",
     )
     parser.add_argument(
         "--delay",
         type=float,
-        default=0.0,
+        default=None,
         metavar="SECONDS",
         help="actuation delay [s] (exact shift register with --method rk4)",
     )
     parser.add_argument(
         "--delay-signal",
         choices=("torque", "command"),
-        default="torque",
+        default=None,
         help="what --delay acts on: the wheel torques (default) or the kinematic "
         "velocity command on its way to the velocity controller",
     )
@@ -110,7 +149,7 @@ def _add_eso_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="W",
         help="ESO bandwidth ω_o [rad/s]: β1 = 2ω_o, β2 = ω_o²",
     )
-    parser.add_argument("--no-eso", action="store_true", help="disable the ESO compensation")
+    parser.add_argument("--no-eso", action="store_true", default=None, help="disable the ESO compensation")
 
 
 def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
@@ -118,7 +157,7 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--initial-offset",
         type=float,
-        default=0.0,
+        default=None,
         metavar="METRES",
         help="initial lateral offset from the reference, positive to the left",
     )
@@ -128,11 +167,11 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--method",
         choices=("rk4", "cvodes"),
-        default="rk4",
+        default=None,
         help="rk4: compiled fixed step (fast, default); cvodes: adaptive (accurate)",
     )
     parser.add_argument(
-        "--seed", type=nonnegative_int, default=0, help="seed of the measurement noise (default 0)"
+        "--seed", type=nonnegative_int, default=None, help="seed of the measurement noise (default 0)"
     )
     add_output_file(
         parser, "--plot", metavar="FILE", default=None, help="write the tracking figure (PNG/SVG/PDF)"
@@ -163,6 +202,14 @@ def _reference_duration(spec: str) -> float | None:
 
 def _check_args(args: argparse.Namespace) -> None:
     """Refuse bad or inconsistent options, and runs over the sample limit, before any work."""
+    if ":" in str(args.disturbance):
+        raise ConfigError(
+            f"--disturbance {args.disturbance}: NAME:KIND:AMPLITUDE[:PERIOD] is for a --model loop; "
+            "the robot's are none, constant, square"
+        )
+    from ..models.disturbance import disturbance_from_spec
+
+    disturbance_from_spec(args.disturbance)  # an unknown name: one line, before any work
     _finite("--duration", args.duration, 0.0, strict=True)
     _finite("--noise", args.noise, 0.0)
     _finite("--delay", args.delay, 0.0)
@@ -193,7 +240,7 @@ def _check_args(args: argparse.Namespace) -> None:
 
 
 def _config(args: argparse.Namespace):
-    config = config_from_args(args)
+    config = model_from_args(args).config or config_from_args(args)  # --set on the robot's parameters
     eso = config.eso
     if args.eso_bandwidth is not None:
         eso = ESOGains.from_bandwidth(args.eso_bandwidth, alpha=eso.alpha, delta=eso.delta)
@@ -297,13 +344,31 @@ def _settings(args: argparse.Namespace, config, reference, duration: float) -> d
     )
 
 
+def _diverged(args: argparse.Namespace, settings: dict, exc: DivergenceError, start: float) -> int:
+    """Exit 1 for a diverged run: one line on stderr, the JSON (``"diverged": true``), no files."""
+    failed = dict(settings, diverged=True, reason=exc.reason, diverged_at_s=exc.t, error=str(exc))
+    failed["wall_time_s"] = time.perf_counter() - start
+    if getattr(args, "json", False):
+        emit(args, failed)
+    sys.stderr.write(f"dmeda track: error: {exc}\n")
+    return 1
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the tracking simulation and report the metrics.
 
     A diverged run (:class:`~dmeda_ctrl.errors.DivergenceError`) exits 1 with one line on
     stderr, writes no plot or CSV, and with ``--json`` still prints one JSON object
-    (``"diverged": true``, the reason and the time).
+    (``"diverged": true``, the reason and the time).  ``--model`` other than ``robot``
+    runs :func:`_run_model`.
     """
+    if not is_robot_args(args):
+        return _run_model(args)
+    if getattr(args, "setpoint", None) is not None:
+        raise ConfigError("--setpoint is an option of a --model loop; the robot follows --reference")
+    for name, default in _ROBOT_OPTIONS.items():
+        if getattr(args, name, None) is None:
+            setattr(args, name, default)
     _check_args(args)
     from ..models.simulate import check_run, simulate
 
@@ -317,12 +382,7 @@ def run(args: argparse.Namespace) -> int:
             loop, duration, dt=args.dt, method=args.method, seed=args.seed, initial_offset=args.initial_offset
         )
     except DivergenceError as exc:
-        failed = dict(settings, diverged=True, reason=exc.reason, diverged_at_s=exc.t, error=str(exc))
-        failed["wall_time_s"] = time.perf_counter() - start
-        if getattr(args, "json", False):
-            emit(args, failed)
-        sys.stderr.write(f"dmeda track: error: {exc}\n")
-        return 1
+        return _diverged(args, settings, exc, start)
     payload: dict[str, Any] = dict(result.metrics.to_dict())
     payload.update(_controller_estimate_metrics(loop, result))
     payload.update(
@@ -336,4 +396,70 @@ def run(args: argparse.Namespace) -> int:
         payload["csv"] = str(args.csv)
     payload["wall_time_s"] = time.perf_counter() - start
     emit(args, payload, lambda: _text(payload))
+    return 0
+
+
+def _check_model_args(args: argparse.Namespace) -> float:
+    """Refuse the robot's options with another model; the simulated time."""
+    for name in _ROBOT_OPTIONS:
+        value = getattr(args, name, None)
+        if name == "disturbance" or value is None or (name == "method" and value == "rk4"):
+            continue
+        flag = "--" + name.replace("_", "-")
+        shown = flag if value is True else f"{flag} {value}"
+        raise ConfigError(
+            f"{shown} is an option of the robot model, not of --model {args.model} "
+            "(a --model loop takes --setpoint, --disturbance NAME:KIND:AMPLITUDE[:PERIOD], --duration, --dt)"
+        )
+    _finite("--duration", args.duration, 0.0, strict=True)
+    _finite("--dt", args.dt, 0.0, strict=True)
+    _finite("--setpoint", args.setpoint)
+    return _DEFAULT_MODEL_DURATION if args.duration is None else float(args.duration)
+
+
+def _model_text(payload: dict) -> str:
+    def fmt(key: str, unit: str = "") -> str:
+        v = payload.get(key)
+        return "n/a" if v is None else f"{v:.6g}{unit}"
+
+    head = (
+        f"{payload['model']}: {payload['output']} to set-point {payload['setpoint']:g} for "
+        f"{payload['duration']:g} s (disturbance {payload['disturbance'] or 'none'})"
+    )
+    lines = [
+        head,
+        f"rise time          {fmt('rise_time_s', ' s')}",
+        f"settling time (2%) {fmt('settling_time_s', ' s')}",
+        f"overshoot          {fmt('overshoot_percent', ' %')}",
+        f"IAE / ITAE         {fmt('iae')} / {fmt('itae')}",
+        f"control effort     {fmt('control_effort')} (peak {fmt('control_peak')})",
+        f"estimation error   {fmt('estimation_error_max')} (peak, total disturbance)",
+    ]
+    return "\n".join(lines + [f"{k}: {payload[k]}" for k in ("plot", "csv") if payload.get(k)])
+
+
+def _run_model(args: argparse.Namespace) -> int:
+    """``track --model``: the loop's step response with a disturbance (:mod:`~dmeda_ctrl.models.loop_run`)."""
+    from ..models.loop_run import InputDisturbance, simulate_loop
+
+    duration = _check_model_args(args)
+    disturbance = InputDisturbance.parse(args.disturbance) if args.disturbance else None
+    start = time.perf_counter()
+    ml = model_from_args(args)
+    settings = dict(
+        model=ml.name, setpoint=args.setpoint, disturbance=args.disturbance, duration=duration, dt=args.dt
+    )
+    try:
+        result = simulate_loop(ml, duration, args.dt, setpoint=args.setpoint, disturbance=disturbance)
+    except DivergenceError as exc:
+        return _diverged(args, settings, exc, start)
+    payload: dict[str, Any] = dict(result.to_dict(), diverged=False)
+    if args.plot:
+        result.plot(args.plot)
+        payload["plot"] = str(args.plot)
+    if args.csv:
+        result.save_csv(args.csv)
+        payload["csv"] = str(args.csv)
+    payload["wall_time_s"] = time.perf_counter() - start
+    emit(args, payload, lambda: _model_text(payload))
     return 0
