@@ -42,6 +42,7 @@ from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import require_finite, require_positive
 
 from .adrc import ADRCLoop
+from .adrc_parts import control_index
 from .disturbance import DisturbancePart
 from .integrators import rk4_step
 from .loop_metrics import StepMetrics, step_metrics
@@ -370,15 +371,6 @@ def _estimation(loop: ADRCLoop, x: Any, u: Any, p: Any, command: Any, d_plant: A
     return ca.vertcat(z[z.numel() - 1] - f_true, z[0] - xp[j])
 
 
-def _control_index(loop: Any, x: Any, u: Any, p: Any) -> int:
-    """The entry of the plant input vector an ADRC loop's controller drives."""
-    uplant = loop.control(x, u, p)
-    for k in range(uplant.numel()):
-        if ca.depends_on(uplant[k], x):
-            return k
-    raise ModelError("the loop's control input does not depend on its state")
-
-
 def _wire(ml: Any, dist: InputDisturbance | None, target: tuple[str, int] | None) -> _Wiring:
     loop = ml.loop
     nx, nu, npar = loop.states.size, loop.inputs.size, loop.parameters.size
@@ -401,7 +393,7 @@ def _wire(ml: Any, dist: InputDisturbance | None, target: tuple[str, int] | None
         a, b = loop.states.groups["plant"]
         xdot = ca.vertcat(xdot[:a], disturbed[a:b], xdot[b:])
         if isinstance(loop, ADRCLoop):
-            d_plant = d * ca.DM.eye(loop.control(x, ua, p).numel())[:, _control_index(loop, x, ua, p)]
+            d_plant = d * ca.DM.eye(loop.control(x, ua, p).numel())[:, control_index(loop)]
     command = command_all[0]
     y = loop.outputs(x, ua, p)
     est = _estimation(loop, x, ua, p, command, d_plant) if isinstance(loop, ADRCLoop) else ca.SX(0, 1)

@@ -5,6 +5,8 @@
     dmeda fmu export --kind plant|closed-loop|controller [--fmi 3|2] [--interface me|cs]
                      [--reference line|circle|FILE] --out FILE.fmu
     dmeda fmu export --model FILE.py:FUNC [--fmi 3|2] [--interface me|cs] --out FILE.fmu
+    dmeda fmu export --model NAME|FILE.py:FUNC --kind plant|closed-loop|controller [--output ... --b0 ...]
+                     --out FILE.fmu
     dmeda fmu validate FILE.fmu [--json]
     dmeda fmu simulate FILE.fmu [--interface me|cs] [--duration T] [--step H] [--solver CVode|Euler]
                                 [--tolerance TOL] [--timeout S] [--set NAME=VALUE ...] [--csv F] [--json]
@@ -22,6 +24,14 @@ from ..cli import ArgumentParser, _common_options, emit
 from ..errors import FMUInputError
 from ..io import atomic_write_text
 from . import config_from_args
+from .model_options import (
+    RobotOption,
+    add_model_arguments,
+    check_robot_options,
+    controller_from_args,
+    is_robot_args,
+    model_from_args,
+)
 
 HELP = "export the plant / closed loop as FMUs, validate, simulate and co-simulate them"
 
@@ -58,14 +68,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--kind",
         choices=("plant", "closed-loop", "controller", "model"),
         default=None,
-        help="what to export (default: plant; 'model' with --model)",
+        help="what to export (default: plant; 'model' with --model FILE.py:FUNC: what FUNC returns, "
+        "as it is); with --model, plant = your model, closed-loop = its ADRC loop (inputs: the "
+        "reference and the other inputs), controller = the ADRC controller alone (inputs y, r; output u)",
     )
-    p.add_argument(
-        "--model",
-        metavar="FILE.py:FUNC",
-        help="export your own model: FUNC() returns a MechanicalModel-like object, an ode Function "
-        "plus names (a dict of export_model arguments or (ode, states, inputs, parameters))",
-    )
+    add_model_arguments(p)
     p.add_argument("--fmi", type=int, choices=(3, 2), default=3, help="FMI version 3.0 (default) or 2.0")
     p.add_argument(
         "--interface",
@@ -76,13 +83,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--reference",
         default="circle",
-        help="line, circle or a reference JSON file (closed loop, controller)",
+        action=RobotOption,
+        help="robot: line, circle or a reference JSON file (closed loop, controller)",
     )
     p.add_argument(
         "--disturbance",
         choices=("constant", "none", "square"),
         default="constant",
-        help="plant disturbance inside the closed-loop FMU",
+        action=RobotOption,
+        help="robot: plant disturbance inside the closed-loop FMU",
     )
     p.add_argument("--fixed-step", type=float, default=1e-3, help="internal RK4 step of CS FMUs [s]")
     p.add_argument("--out", required=True, metavar="FILE.fmu")
@@ -156,12 +165,15 @@ def _export(args, config) -> int:
         load_model,
     )
 
-    kind = args.kind or ("model" if args.model else "plant")
-    if (kind == "model") != bool(args.model):
+    robot = is_robot_args(args)
+    kind = args.kind or ("model" if not robot and ":" in args.model else "plant")
+    if kind == "model" and (robot or ":" not in args.model):
         raise FMUInputError("--model FILE.py:FUNC goes with --kind model (or no --kind)")
     interface = args.interface or ("me" if args.fmi == 3 else "cs")
     common = {"fmi": args.fmi, "interface": interface}
-    if kind == "model":
+    if not robot and kind != "model":
+        res = _export_model_loop(args, kind, common)
+    elif kind == "model":
         kwargs = load_model(args.model)
         kwargs.setdefault("step", args.fixed_step)
         res = export_model(kwargs.pop("ode"), args.out, **common, **kwargs)
@@ -188,6 +200,31 @@ def _export(args, config) -> int:
         f"{len(d['variables'])} variables); validate_fmu: no problems",
     )
     return 0
+
+
+def _export_model_loop(args: argparse.Namespace, kind: str, common: dict[str, Any]) -> Any:
+    """``--model NAME|FILE.py:FUNC --kind plant|closed-loop|controller`` (:func:`export_model_loop`)."""
+    from ..fmu.export import export_model_loop
+    from ..models.user_model import load_model_config
+
+    check_robot_options(args)
+    if kind != "plant":
+        return export_model_loop(
+            args.model, kind, args.out, ml=model_from_args(args), step=args.fixed_step, **common
+        )
+    if controller_from_args(args).given or args.x0 or args.u0 or args.trim:
+        raise FMUInputError(
+            "--kind plant exports the model without a controller: drop --output/--b0/.../--x0/--u0/--trim"
+        )
+    sets: dict[str, float] = (
+        dict(load_model_config(args.config).parameters) if getattr(args, "config", None) else {}
+    )
+    for name, value in _pairs(args.set, "--set").items():
+        try:
+            sets[name] = float(value)
+        except ValueError:
+            raise FMUInputError(f"--set {name}={value}: not a number") from None
+    return export_model_loop(args.model, kind, args.out, parameters=sets, step=args.fixed_step, **common)
 
 
 def _validate(args: argparse.Namespace) -> int:
@@ -388,8 +425,8 @@ def run(args: argparse.Namespace) -> int:
     int
         Exit status.
     """
-    if args.fmu_command == "export":
-        return _export(args, config_from_args(args))
+    if args.fmu_command == "export":  # the robot's configuration with its --set parameters
+        return _export(args, model_from_args(args).config if is_robot_args(args) else None)
     if args.fmu_command == "validate":
         return _validate(args)
     if args.fmu_command == "simulate":

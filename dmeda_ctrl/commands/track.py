@@ -30,7 +30,13 @@ from ..config import ESOGains
 from ..errors import ConfigError, DivergenceError
 from ..limits import check_limit
 from . import config_from_args
-from .model_options import add_model_arguments, is_robot_args, model_from_args
+from .model_options import (
+    RobotOption,
+    add_model_arguments,
+    check_robot_options,
+    is_robot_args,
+    model_from_args,
+)
 
 HELP = "simulate closed-loop trajectory tracking (DME-DA or a baseline) and report the errors"
 
@@ -38,23 +44,8 @@ _DEFAULT_DURATION = 30.0
 #: Simulated time of a ``--model`` loop without ``--duration`` [s].
 _DEFAULT_MODEL_DURATION = 10.0
 
-#: The robot model's options and their defaults (``None`` on the command line: not given).
-_ROBOT_OPTIONS = {
-    "reference": "circle",
-    "controller": "dme-da",
-    "disturbance": "constant",
-    "noise": 0.0,
-    "delay": 0.0,
-    "delay_signal": "torque",
-    "torque_limit": None,
-    "eso_beta1": None,
-    "eso_beta2": None,
-    "eso_bandwidth": None,
-    "no_eso": False,
-    "initial_offset": 0.0,
-    "seed": 0,
-    "method": "rk4",
-}
+#: The robot's ``--disturbance`` when none is given (another model's default: no disturbance).
+_ROBOT_DISTURBANCE = "constant"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -83,13 +74,15 @@ def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     add_input_file(
         parser,
         "--reference",
-        default=None,
+        default="circle",
+        action=RobotOption,
         metavar="line|circle|PATH.json",
         help="reference trajectory (default: circle)",
     )
     parser.add_argument(
         "--controller",
-        default=None,
+        default="dme-da",
+        action=RobotOption,
         metavar="NAME",
         help="velocity controller: dme-da (default), pso-ga-pid, aco-nn, ga-smc",
     )
@@ -111,21 +104,24 @@ def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--noise",
         type=float,
-        default=None,
+        default=0.0,
+        action=RobotOption,
         metavar="FRACTION",
         help="multiplicative uniform noise on the measured velocities (e.g. 0.2)",
     )
     parser.add_argument(
         "--delay",
         type=float,
-        default=None,
+        default=0.0,
+        action=RobotOption,
         metavar="SECONDS",
         help="actuation delay [s] (exact shift register with --method rk4)",
     )
     parser.add_argument(
         "--delay-signal",
         choices=("torque", "command"),
-        default=None,
+        default="torque",
+        action=RobotOption,
         help="what --delay acts on: the wheel torques (default) or the kinematic "
         "velocity command on its way to the velocity controller",
     )
@@ -133,6 +129,7 @@ def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
         "--torque-limit",
         type=float,
         default=None,
+        action=RobotOption,
         metavar="NM",
         help="wheel torque saturation [N·m] (default: none)",
     )
@@ -140,16 +137,19 @@ def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _add_eso_arguments(parser: argparse.ArgumentParser) -> None:
     """The observer's gains (or bandwidth) and its switch."""
-    parser.add_argument("--eso-beta1", type=float, default=None, metavar="B1", help="ESO gain β1")
-    parser.add_argument("--eso-beta2", type=float, default=None, metavar="B2", help="ESO gain β2")
+    robot: dict[str, Any] = {"action": RobotOption, "default": None}
+    parser.add_argument("--eso-beta1", type=float, metavar="B1", help="ESO gain β1", **robot)
+    parser.add_argument("--eso-beta2", type=float, metavar="B2", help="ESO gain β2", **robot)
     parser.add_argument(
         "--eso-bandwidth",
         type=float,
-        default=None,
+        **robot,
         metavar="W",
         help="ESO bandwidth ω_o [rad/s]: β1 = 2ω_o, β2 = ω_o²",
     )
-    parser.add_argument("--no-eso", action="store_true", default=None, help="disable the ESO compensation")
+    parser.add_argument(
+        "--no-eso", action=RobotOption, nargs=0, default=False, help="disable the ESO compensation"
+    )
 
 
 def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
@@ -157,7 +157,8 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--initial-offset",
         type=float,
-        default=None,
+        default=0.0,
+        action=RobotOption,
         metavar="METRES",
         help="initial lateral offset from the reference, positive to the left",
     )
@@ -167,11 +168,15 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--method",
         choices=("rk4", "cvodes"),
-        default=None,
+        default="rk4",
         help="rk4: compiled fixed step (fast, default); cvodes: adaptive (accurate)",
     )
     parser.add_argument(
-        "--seed", type=nonnegative_int, default=None, help="seed of the measurement noise (default 0)"
+        "--seed",
+        type=nonnegative_int,
+        default=0,
+        action=RobotOption,
+        help="seed of the measurement noise (default 0)",
     )
     add_output_file(
         parser, "--plot", metavar="FILE", default=None, help="write the tracking figure (PNG/SVG/PDF)"
@@ -366,9 +371,8 @@ def run(args: argparse.Namespace) -> int:
         return _run_model(args)
     if getattr(args, "setpoint", None) is not None:
         raise ConfigError("--setpoint is an option of a --model loop; the robot follows --reference")
-    for name, default in _ROBOT_OPTIONS.items():
-        if getattr(args, name, None) is None:
-            setattr(args, name, default)
+    if args.disturbance is None:
+        args.disturbance = _ROBOT_DISTURBANCE
     _check_args(args)
     from ..models.simulate import check_run, simulate
 
@@ -401,15 +405,11 @@ def run(args: argparse.Namespace) -> int:
 
 def _check_model_args(args: argparse.Namespace) -> float:
     """Refuse the robot's options with another model; the simulated time."""
-    for name in _ROBOT_OPTIONS:
-        value = getattr(args, name, None)
-        if name == "disturbance" or value is None or (name == "method" and value == "rk4"):
-            continue
-        flag = "--" + name.replace("_", "-")
-        shown = flag if value is True else f"{flag} {value}"
+    check_robot_options(args)
+    if args.method != "rk4":
         raise ConfigError(
-            f"{shown} is an option of the robot model, not of --model {args.model} "
-            "(a --model loop takes --setpoint, --disturbance NAME:KIND:AMPLITUDE[:PERIOD], --duration, --dt)"
+            f"--method {args.method} is an option of the robot model (--model robot), not of {args.model}: "
+            "a --model loop runs fixed-step RK4 (--dt)"
         )
     _finite("--duration", args.duration, 0.0, strict=True)
     _finite("--dt", args.dt, 0.0, strict=True)

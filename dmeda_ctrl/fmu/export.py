@@ -34,7 +34,12 @@ __all__ = [
     "build_closed_loop",
     "load_model",
     "MODEL_KEYS",
+    "LOOP_KINDS",
+    "export_model_loop",
 ]
+
+#: What :func:`export_model_loop` exports of a ``--model``.
+LOOP_KINDS = ("plant", "closed-loop", "controller")
 
 
 def export_model(
@@ -280,3 +285,135 @@ def load_model(reference: str) -> dict[str, Any]:
         (raised or called ``sys.exit``).
     """
     return load_model_arguments(reference, FMUInputError)
+
+
+def _plant_source(model: str, parameters: Mapping[str, Any]) -> dict[str, Any]:
+    """:func:`export_model` arguments of the plant of ``--model`` (a built-in or FILE.py:FUNC)."""
+    from dmeda_ctrl.models.adrc import ADRCLoop
+    from dmeda_ctrl.models.adrc_parts import plant_inputs
+    from dmeda_ctrl.models.builtin import BUILTIN_MODELS
+    from dmeda_ctrl.models.entry import is_loop
+    from dmeda_ctrl.models.model_file import model_arguments, run_model_file
+    from dmeda_ctrl.models.user_model import named_model, set_parameters
+
+    if model in BUILTIN_MODELS:
+        value, where = BUILTIN_MODELS[model].build(), f"--model {model}"
+    else:
+        value, where = run_model_file(model, FMUInputError)
+    if is_loop(value):
+        if not isinstance(value, ADRCLoop):
+            raise FMUInputError(
+                f"{where} returned a closed loop that is not an ADRC loop: it has no separate "
+                "plant; export --kind closed-loop"
+            )
+        lay = set_parameters(value.parameters, parameters, "--set")
+        return dict(
+            ode=value.plant,
+            states=value.states.group("plant").renamed("x"),
+            inputs=plant_inputs(value),
+            parameters=lay,
+        )
+    named = named_model(model_arguments(value, where, FMUInputError), where).with_parameters(parameters)
+    named.require_defined(where)
+    out = dict(ode=named.f, states=named.states, inputs=named.inputs, parameters=named.parameters)
+    if named.output_function is not None:
+        out["outputs"] = named.output_function
+    return out
+
+
+def _loop_source(ml: Any, kind: str) -> dict[str, Any]:
+    """:func:`export_model` arguments of the closed loop or the controller of a resolved ``--model``."""
+    from dmeda_ctrl.layout import layout
+    from dmeda_ctrl.models.adrc_parts import controller_alone
+    from dmeda_ctrl.models.loop_run import unique_names
+
+    if kind == "controller":
+        part = controller_alone(ml.loop, ml.x0, ml.u0)
+        loop, x0, u0 = part, part.x0, part.u0
+    else:
+        loop, x0, u0 = ml.loop, ml.x0, ml.u0
+    taken = [*loop.states.names, *loop.inputs.names]
+    signals = getattr(loop, "output_layout", None)
+    if signals is None or signals.size != loop.outputs.numel_out(0):
+        signals = layout("y", [f"y{i}" for i in range(loop.outputs.numel_out(0))])
+    names = unique_names(taken, signals.names, "output")
+    outputs = layout("y", [(n, s.unit, s.description) for n, s in zip(names, signals.signals)])
+    start = {**dict(zip(loop.states.names, map(float, x0))), **dict(zip(loop.inputs.names, map(float, u0)))}
+    return dict(
+        ode=loop.ode if kind == "controller" else loop.f,
+        states=loop.states,
+        inputs=loop.inputs,
+        parameters=loop.parameters,
+        outputs=(loop.outputs, outputs),
+        start=start,
+    )
+
+
+def export_model_loop(
+    model: str,
+    kind: str,
+    path: str | os.PathLike[str],
+    *,
+    ml: Any = None,
+    parameters: Mapping[str, Any] | None = None,
+    fmi: Any = "3.0",
+    interface: str = "me",
+    step: float | None = None,
+) -> ExportResult:
+    """Export the plant, the closed loop or the controller of a ``--model`` as a validated FMU.
+
+    * ``plant``: the user's model as its function returns it (``--set`` on its parameter
+      defaults), or the plant of a returned ADRC loop;
+    * ``closed-loop``: the loop ``f(x, u, p)`` — inputs the reference and the other plant
+      inputs, outputs the loop's (an output named like a state gets ``_output``), start
+      values the operating point;
+    * ``controller``: the ADRC controller alone (:func:`~dmeda_ctrl.models.adrc_parts.controller_alone`):
+      inputs ``(y, r)``, output the command ``u``, states the ESO's.
+
+    Parameters
+    ----------
+    model : str
+        A built-in name or ``FILE.py:FUNC`` (not the robot: see the robot exporters).
+    kind : {"plant", "closed-loop", "controller"}
+        What to export.
+    path : path
+        Target ``.fmu`` file.
+    ml : ModelLoop, optional
+        The resolved loop (:func:`~dmeda_ctrl.models.entry.resolve_model`); required for
+        ``closed-loop`` and ``controller``.
+    parameters : mapping, optional
+        ``--set`` values (``plant``; a resolved loop already carries them).
+    fmi, interface, step : optional
+        As for :func:`export_model`.
+
+    Returns
+    -------
+    ExportResult
+
+    Raises
+    ------
+    FMUInputError
+        An unknown kind, the robot, a loop without a plant or controller to cut out.
+    FMUError
+        Compilation or validation failed.
+    """
+    from dmeda_ctrl.errors import ModelError
+
+    if kind not in LOOP_KINDS:
+        raise FMUInputError(f"--kind {kind!r}: a --model exports as {', '.join(LOOP_KINDS)}")
+    if model == "robot":
+        raise FMUInputError(
+            "the robot exports through export_plant_fmu / export_closed_loop_fmu / export_controller_fmu"
+        )
+    try:
+        if kind == "plant":
+            kwargs = _plant_source(model, parameters or {})
+        elif ml is None:
+            raise FMUInputError(f"--kind {kind} needs the resolved loop (ml=resolve_model(...))")
+        else:
+            kwargs = _loop_source(ml, kind)
+    except ModelError as exc:
+        raise FMUInputError(str(exc)) from None
+    spec = model_spec(**kwargs, identifier=identifier_from(path), description=f"{model} ({kind})")
+    step = DEFAULT_FIXED_STEP if step is None else step
+    return export_spec(spec, path, fmi=fmi, interface=interface, kind=kind, fixed_step=step)
