@@ -10,6 +10,7 @@ reference    line / circle / table reference trajectories, reference files
 disturbance  time-varying disturbance profiles and the CLI specs
 eso          linear and ``fal`` extended state observer (paper Eq. 9-11), ESO design of any order
 adrc         linear ADRC around any ode(x, u, p) model
+adrc_parts   an ADRC loop's plant inputs and its controller alone (FMU export)
 loop_run     any loop's set-point step and input disturbance (``track --model``)
 loop_metrics step-response metrics of any loop (rise/settling time, overshoot, IAE/ITAE)
 kinematic    Kanayama kinematic controller and its exact time derivative (paper Eq. 12)
@@ -60,6 +61,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "mechanics": ("MechanicalModel", "christoffel_matrix", "lagrange_terms", "kkt_solution"),
     "derivation": ("DerivedRobotModel", "derive_robot"),
     "adrc": ("ADRCLoop", "ADRCSimulation", "adrc_controller", "controller_gains"),
+    "adrc_parts": ("ControllerAlone", "controller_alone", "plant_inputs"),
     "loop_run": ("InputDisturbance", "LoopSimulation", "simulate_loop"),
     "loop_metrics": ("StepMetrics", "step_metrics"),
     "reference": (

@@ -301,3 +301,83 @@ def test_cosim_system_terminate_request_is_a_clean_stop(cli, tmp_path):
     assert out["complete"] is False and out["stopped"]["kind"] == "terminate" and out["t_end"] == 9.0
     data = np.loadtxt(csv, delimiter=",", skiprows=1)
     assert data[-1, 0] == 9.0 and data[-1, 1] == 10 and data[10, 1] == 6  # counter 6 at 5 s
+
+
+def _plants():
+    from conftest import FIXTURES
+
+    return FIXTURES / "models" / "plants.py"
+
+
+MSD_ADRC = ("--output", "pos", "--b0", "1", "--controller-bandwidth", "2", "--observer-bandwidth", "10")
+
+
+def test_export_model_controller_runs_against_the_toolbox_loop(cli, tmp_path):
+    """The ADRC controller alone (inputs pos, pos_ref; output F) of a user's mass-spring-damper.
+
+    FMPy feeds it the output of the toolbox's closed-loop run (simulate_loop, RK4 1 ms) and
+    its command must equal the loop's to 1e-2 N (peak 4 N). The difference comes from FMPy
+    holding an input constant between communication points (Model Exchange: CVode between
+    them); measured 2.2e-2 / 1.0e-2 / 5.6e-3 N at intervals of 2 / 1 / 0.5 ms (0.5 ms here).
+    """
+    import fmpy
+    from fmpy.validation import validate_fmu
+
+    from dmeda_ctrl.models.entry import resolve_model
+    from dmeda_ctrl.models.loop_run import simulate_loop
+    from dmeda_ctrl.models.user_model import ControllerSpec
+
+    out = tmp_path / "ctrl.fmu"
+    model = f"{_plants()}:msd"
+    proc = cli(
+        "fmu", "export", "--model", model, *MSD_ADRC, "--kind", "controller", "--out", str(out), "--json"
+    )
+    assert proc.returncode == 0, proc.stderr
+    info = json.loads(proc.stdout)
+    assert info["kind"] == "controller" and info["problems"] == [] and validate_fmu(str(out)) == []
+    assert info["variables"] == ["eso_z1", "eso_z2", "eso_z3", "pos", "pos_ref", "F"]
+    spec = ControllerSpec(output="pos", b0=1.0, controller_bandwidth=2.0, observer_bandwidth=10.0)
+    ours = simulate_loop(resolve_model(model, controller=spec), 2.0, 1e-3, setpoint=1.0)
+    signal = np.zeros(ours.t.size, dtype=[("time", float), ("pos", float), ("pos_ref", float)])
+    signal["time"], signal["pos"], signal["pos_ref"] = ours.t, ours.states[:, 0], 1.0
+    res = fmpy.simulate_fmu(
+        str(out), stop_time=2.0, output_interval=5e-4, input=signal, relative_tolerance=1e-8
+    )
+    assert np.abs(ours.command).max() == pytest.approx(4.0)  # k1 r / b0 = w_c² at t = 0
+    diff = np.abs(res["F"] - np.interp(res["time"], ours.t, ours.command)).max()
+    assert diff < 1e-2, diff
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (
+            ["--model", "cartpole", "--kind", "closed-loop", "--reference", "line"],
+            "--reference is an option of the robot",
+        ),
+        (
+            ["--model", "cartpole", "--kind", "plant", "--b0", "2"],
+            "--kind plant exports the model without a controller",
+        ),
+        (["--model", "{plants}:msd", "--kind", "closed-loop"], "close it with ADRC by giving --output, --b0"),
+        (
+            ["--model", "{plants}:p_controlled_msd", "--kind", "controller"],
+            "the controller alone exists for an ADRC loop",
+        ),
+        (
+            ["--model", "{plants}:p_controlled_msd", "--kind", "plant"],
+            "not an ADRC loop: it has no separate plant",
+        ),
+        (["--model", "cartpole", "--kind", "model"], "--model FILE.py:FUNC goes with --kind model"),
+        (["--model", "cartpole", "--kind", "plant", "--set", "M=x"], "--set M=x: not a number"),
+        (["--model", "cartpole", "--set", "M=-1"], "M"),
+        (["--model", "cartpole", "--kind", "controller", "--output", "thetaa"], "did you mean 'theta'"),
+    ],
+)
+def test_export_model_kind_bad_input_one_line_exit_2(cli, tmp_path, argv, message):
+    out = tmp_path / "x.fmu"
+    argv = [a.format(plants=_plants()) for a in argv]
+    proc = cli("fmu", "export", *argv, "--out", str(out))
+    err = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(err) == 1 and message in err[0], proc.stderr
+    assert not out.exists() and proc.stdout == ""
