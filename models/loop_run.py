@@ -544,6 +544,8 @@ def simulate_loop(
     if h >= T:
         raise ModelError(f"--dt {h:g} s must be smaller than the simulated time ({T:g} s)")
     loop, opts = ml.loop, options or MonitorOptions()
+    if loop.inputs.size == 0:
+        raise ModelError(f"{ml.name}: the loop has no inputs, so no reference to step (its first input)")
     steps = int(round(T / h))
     width = loop.states.size + loop.inputs.size + loop.outputs.numel_out(0) + 3
     check_limit("samples", (steps + 1) * width, f"the simulation of {T:g} s at --dt {h:g} s")

@@ -369,6 +369,7 @@ def test_export_model_controller_runs_against_the_toolbox_loop(cli, tmp_path):
             "not an ADRC loop: it has no separate plant",
         ),
         (["--model", "cartpole", "--kind", "model"], "--model FILE.py:FUNC goes with --kind model"),
+        (["--model", "{plants}:msd", "--set", "k=3"], "--kind model exports what FUNC returns as it is"),
         (["--model", "cartpole", "--kind", "plant", "--set", "M=x"], "--set M=x: not a number"),
         (["--model", "cartpole", "--set", "M=-1"], "M"),
         (["--model", "cartpole", "--kind", "controller", "--output", "thetaa"], "did you mean 'theta'"),

@@ -174,6 +174,11 @@ def _export(args, config) -> int:
     if not robot and kind != "model":
         res = _export_model_loop(args, kind, common)
     elif kind == "model":
+        if args.set or controller_from_args(args).given or args.x0 or args.u0 or args.trim:
+            raise FMUInputError(
+                "--kind model exports what FUNC returns as it is: --set/--output/--b0/... go with "
+                "--kind plant|closed-loop|controller"
+            )
         kwargs = load_model(args.model)
         kwargs.setdefault("step", args.fixed_step)
         res = export_model(kwargs.pop("ode"), args.out, **common, **kwargs)

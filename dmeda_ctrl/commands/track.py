@@ -443,7 +443,8 @@ def _run_model(args: argparse.Namespace) -> int:
     from ..models.loop_run import InputDisturbance, simulate_loop
 
     duration = _check_model_args(args)
-    disturbance = InputDisturbance.parse(args.disturbance) if args.disturbance else None
+    given = args.disturbance not in (None, "none")
+    disturbance = InputDisturbance.parse(args.disturbance) if given else None
     start = time.perf_counter()
     ml = model_from_args(args)
     settings = dict(
