@@ -327,11 +327,12 @@ def _loop_source(ml: Any, kind: str) -> dict[str, Any]:
     from dmeda_ctrl.models.adrc_parts import controller_alone
     from dmeda_ctrl.models.loop_run import unique_names
 
+    loop: Any
     if kind == "controller":
         part = controller_alone(ml.loop, ml.x0, ml.u0)
-        loop, x0, u0 = part, part.x0, part.u0
+        loop, ode, x0, u0 = part, part.ode, part.x0, part.u0
     else:
-        loop, x0, u0 = ml.loop, ml.x0, ml.u0
+        loop, ode, x0, u0 = ml.loop, ml.loop.f, ml.x0, ml.u0
     taken = [*loop.states.names, *loop.inputs.names]
     signals = getattr(loop, "output_layout", None)
     if signals is None or signals.size != loop.outputs.numel_out(0):
@@ -340,7 +341,7 @@ def _loop_source(ml: Any, kind: str) -> dict[str, Any]:
     outputs = layout("y", [(n, s.unit, s.description) for n, s in zip(names, signals.signals)])
     start = {**dict(zip(loop.states.names, map(float, x0))), **dict(zip(loop.inputs.names, map(float, u0)))}
     return dict(
-        ode=loop.ode if kind == "controller" else loop.f,
+        ode=ode,
         states=loop.states,
         inputs=loop.inputs,
         parameters=loop.parameters,
