@@ -183,3 +183,26 @@ def test_robot_and_bad_times_are_refused():
 
 def test_unique_names():
     assert unique_names(["x", "x_output"], ["x", "y", "y"], "output") == ["x_output2", "y", "y_output"]
+
+
+def test_a_loop_that_is_not_adrc_runs_by_the_protocol():
+    """The P-controlled MSD of the fixtures (f, cut, outputs, layouts only): its step settles at
+    kp/(k + kp) r (the P loop's static error), to 1e-6 after 80 s (decay rate c/2m = 0.2/s: e^-16)."""
+    import sys
+
+    from conftest import FIXTURES
+
+    sys.path.insert(0, str(FIXTURES / "models"))
+    try:
+        from plants import p_controlled_msd
+    finally:
+        sys.path.remove(str(FIXTURES / "models"))
+    loop = p_controlled_msd(kp=5.0)
+    ml = ModelLoop(name="p_msd", loop=loop, x0=np.zeros(2), u0=np.zeros(1), p0=loop.parameters.defaults)
+    res = simulate_loop(ml, 80.0, 2e-3, setpoint=1.0, disturbance=InputDisturbance.parse("pos_ref:step:0.0"))
+    assert res.states[-1, 0] == pytest.approx(5.0 / 7.0, abs=1e-6)
+    assert res.estimation is None and res.metrics.estimation_error_max is None
+    assert res.columns_names == ("pos", "vel", "y0", "y1", "pos_ref", "pos_ref_disturbance")
+    np.testing.assert_allclose(res.command, 5.0 * (1.0 - res.states[:, 0]), rtol=0, atol=1e-12)
+    with pytest.raises(ModelError, match="needs the loop's states to have a 'plant' group"):
+        simulate_loop(ml, 1.0, 1e-2, disturbance=InputDisturbance.parse("F:step:1"))
