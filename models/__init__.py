@@ -12,6 +12,7 @@ eso          linear and ``fal`` extended state observer (paper Eq. 9-11), ESO de
 adrc         linear ADRC around any ode(x, u, p) model
 adrc_parts   an ADRC loop's plant inputs and its controller alone (FMU export)
 loop_run     any loop's set-point step and input disturbance (``track --model``)
+loop_checks  the divergence checks of a loop run (bounds, RK4 region, step doubling)
 loop_metrics step-response metrics of any loop (rise/settling time, overshoot, IAE/ITAE)
 kinematic    Kanayama kinematic controller and its exact time derivative (paper Eq. 12)
 velocity     pluggable velocity-controller interface and registry

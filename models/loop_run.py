@@ -28,7 +28,6 @@ samples the RK4 stability region (eigenvalues of ``∂ẋ/∂x``) and the step-d
 from __future__ import annotations
 
 import difflib
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,7 +35,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from dmeda_ctrl.errors import DivergenceError, ModelError
+from dmeda_ctrl.errors import ModelError
 from dmeda_ctrl.io import atomic_path
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import require_finite, require_positive
@@ -45,9 +44,9 @@ from .adrc import ADRCLoop
 from .adrc_parts import control_index
 from .disturbance import DisturbancePart
 from .integrators import rk4_step
+from .loop_checks import Probe, check_run, fail
 from .loop_metrics import StepMetrics, step_metrics
 from .monitor import MonitorOptions
-from .step_checks import round_down, stable_step, unstable_modes
 
 __all__ = [
     "DISTURBANCE_KINDS",
@@ -55,13 +54,10 @@ __all__ = [
     "LoopSimulation",
     "simulate_loop",
     "unique_names",
-    "PROBE_SAMPLES",
 ]
 
 #: Waveforms of :class:`InputDisturbance`.
 DISTURBANCE_KINDS = ("step", "square", "sine")
-#: Evenly spaced samples at which the fixed-step checks run (besides the last good one).
-PROBE_SAMPLES = 4
 
 
 @dataclass(frozen=True)
@@ -405,100 +401,6 @@ def _wire(ml: Any, dist: InputDisturbance | None, target: tuple[str, int] | None
     return _Wiring(rate, signals, int(est.numel()))
 
 
-# --------------------------------------------------------------------------- checks
-def _fail(t: float, reason: str, hint: str) -> None:
-    raise DivergenceError(f"diverged at t = {t:.6g} s: {reason}; {hint}", t=float(t), reason=reason)
-
-
-def _first_bad(states: np.ndarray, bound: np.ndarray, names: tuple[str, ...]) -> tuple[int, str] | None:
-    finite = np.isfinite(states).all(axis=1)
-    beyond = (np.abs(np.where(np.isfinite(states), states, 0.0)) > bound).any(axis=1)
-    bad = ~finite | beyond
-    if not bad.any():
-        return None
-    k = int(np.argmax(bad))
-    if not finite[k]:
-        j = int(np.argmax(~np.isfinite(states[k])))
-        return k, f"state {names[j]} is not finite"
-    j = int(np.argmax(np.abs(states[k]) / bound))
-    return k, f"state {names[j]} = {states[k, j]:.3g} beyond the bound {bound[j]:.3g}"
-
-
-@dataclass
-class _Probe:
-    """The fixed-step checks at one sample: RK4 stability and the step-doubling error."""
-
-    rate: ca.Function
-    dt: float
-    tolerance: float
-    count: int = 0
-    max_dt_rho: float = 0.0
-    max_step_error: float = 0.0
-
-    def __post_init__(self) -> None:
-        x = ca.SX.sym("x", self.rate.numel_in(0))
-        t, p, u = (ca.SX.sym(self.rate.name_in(i), self.rate.sparsity_in(i)) for i in (1, 2, 3))
-        full, half = rk4_step(self.rate, self.dt), rk4_step(self.rate, 0.5 * self.dt)
-        two = half(half(x, t, p, u), t + 0.5 * self.dt, p, u)
-        jac = ca.jacobian(self.rate(x, t, p, u), x)
-        self._fn = ca.Function("loop_probe", [x, t, p, u], [ca.densify(jac), two - full(x, t, p, u)])
-
-    def check(self, t: float, x: np.ndarray, p: np.ndarray, u: np.ndarray) -> None:
-        jac, diff = (np.asarray(v, dtype=float) for v in self._fn(x, t, p, u))
-        self.count += 1
-        eig = np.linalg.eigvals(jac) if np.isfinite(jac).all() else np.array([complex(np.inf)])
-        rho = float(np.max(np.abs(eig))) if eig.size else 0.0
-        self.max_dt_rho = max(self.max_dt_rho, self.dt * rho)
-        if not np.isfinite(eig).all() or unstable_modes(self.dt, eig).any():
-            dt_ok = stable_step(self.dt, eig) if np.isfinite(eig).all() else 0.0
-            _fail(
-                t,
-                f"fixed-step RK4 is unstable at dt = {self.dt:g} s (dt·ρ(J) = {self.dt * rho:.3g})",
-                f"try --dt {round_down(dt_ok):g}",
-            )
-        err = (
-            float(np.max(16.0 / 15.0 * np.abs(diff.ravel()) / np.maximum(1.0, np.abs(x)))) if x.size else 0.0
-        )
-        err = err if math.isfinite(err) else math.inf
-        self.max_step_error = max(self.max_step_error, err)
-        if err > self.tolerance:
-            _fail(
-                t,
-                f"step-doubling error estimate {err:.3g} per step exceeds {self.tolerance:g}",
-                f"try --dt {round_down(0.5 * self.dt):g}",
-            )
-
-
-def _check_run(
-    wiring: _Wiring,
-    t: np.ndarray,
-    states: np.ndarray,
-    p: np.ndarray,
-    u: np.ndarray,
-    bound: np.ndarray,
-    names: tuple[str, ...],
-    options: MonitorOptions,
-) -> _Probe:
-    """Raise DivergenceError for a run that cannot be trusted (module docstring)."""
-    dt = float(t[1] - t[0])
-    bad = _first_bad(states, bound, names)
-    last = states.shape[0] - 1 if bad is None else bad[0] - 1
-    probe = _Probe(wiring.rate, dt, options.step_tolerance)
-    picks = sorted({*np.linspace(0, max(last, 0), PROBE_SAMPLES).round().astype(int).tolist(), max(last, 0)})
-    for k in picks:
-        if 0 <= k <= last:
-            probe.check(float(t[k]), states[k], p, u)
-    if bad is not None:
-        k, reason = bad
-        _fail(
-            float(t[k]),
-            reason,
-            f"the fixed-step checks passed at {probe.count} points (largest dt·ρ(J) = "
-            f"{probe.max_dt_rho:.2g}): the loop itself looks unstable at these settings",
-        )
-    return probe
-
-
 # --------------------------------------------------------------------------- the run
 def simulate_loop(
     ml: Any,
@@ -537,18 +439,8 @@ def simulate_loop(
     DivergenceError
         A non-finite or unbounded state, or a failed fixed-step check.
     """
-    if getattr(ml, "is_robot", False) or getattr(ml, "loop", None) is None:
-        raise ModelError("simulate_loop runs a --model loop; the robot has its own simulate()")
-    T = require_positive("--duration", duration, ModelError)
-    h = require_positive("--dt", dt, ModelError)
-    if h >= T:
-        raise ModelError(f"--dt {h:g} s must be smaller than the simulated time ({T:g} s)")
+    steps, h = _check_times(ml, duration, dt)
     loop, opts = ml.loop, options or MonitorOptions()
-    if loop.inputs.size == 0:
-        raise ModelError(f"{ml.name}: the loop has no inputs, so no reference to step (its first input)")
-    steps = int(round(T / h))
-    width = loop.states.size + loop.inputs.size + loop.outputs.numel_out(0) + 3
-    check_limit("samples", (steps + 1) * width, f"the simulation of {T:g} s at --dt {h:g} s")
     u = np.array(ml.u0, dtype=float)
     r0 = float(u[0])
     if setpoint is not None:
@@ -564,7 +456,7 @@ def simulate_loop(
     scale = np.maximum.reduce(
         [np.ones_like(x0), np.abs(x0), np.full_like(x0, max(abs(r0), abs(u[0]), amplitude))]
     )
-    probe = _check_run(wiring, times, states, p, u, opts.state_bound * scale, loop.states.names, opts)
+    probe = check_run(wiring.rate, times, states, p, u, opts.state_bound * scale, loop.states.names, opts)
     sig = [
         np.asarray(v, dtype=float)
         for v in wiring.signals.map(states.shape[0])(states.T, times[None, :], p, u)
@@ -572,7 +464,7 @@ def simulate_loop(
     ua, command, dsig, y, est = (s.T for s in sig)
     if not (np.isfinite(y).all() and np.isfinite(command).all()):
         k = int(np.argmax(~(np.isfinite(y).all(axis=1) & np.isfinite(command).all(axis=1))))
-        _fail(float(times[k]), "non-finite output", "check the model's output at this state")
+        fail(float(times[k]), "non-finite output", "check the model's output at this state")
     est_arr = est if wiring.n_estimation else None
     metrics = step_metrics(
         times,
@@ -586,6 +478,23 @@ def simulate_loop(
     )
 
 
+def _check_times(ml: Any, duration: float, dt: float) -> tuple[int, float]:
+    """(steps, dt) of a run, refused before any work: not the robot, bad times, the sample limit."""
+    if getattr(ml, "is_robot", False) or getattr(ml, "loop", None) is None:
+        raise ModelError("simulate_loop runs a --model loop; the robot has its own simulate()")
+    T = require_positive("--duration", duration, ModelError)
+    h = require_positive("--dt", dt, ModelError)
+    if h >= T:
+        raise ModelError(f"--dt {h:g} s must be smaller than the simulated time ({T:g} s)")
+    loop = ml.loop
+    if loop.inputs.size == 0:
+        raise ModelError(f"{ml.name}: the loop has no inputs, so no reference to step (its first input)")
+    steps = int(round(T / h))
+    width = loop.states.size + loop.inputs.size + loop.outputs.numel_out(0) + 3
+    check_limit("samples", (steps + 1) * width, f"the simulation of {T:g} s at --dt {h:g} s")
+    return steps, h
+
+
 def _result(
     ml: Any,
     times: np.ndarray,
@@ -597,7 +506,7 @@ def _result(
     est: np.ndarray | None,
     metrics: StepMetrics,
     disturbance: InputDisturbance | None,
-    probe: _Probe,
+    probe: Probe,
     setpoint: float,
 ) -> LoopSimulation:
     loop = ml.loop
