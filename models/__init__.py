@@ -10,6 +10,11 @@ reference    line / circle / table reference trajectories, reference files
 disturbance  time-varying disturbance profiles and the CLI specs
 eso          linear and ``fal`` extended state observer (paper Eq. 9-11), ESO design of any order
 adrc         linear ADRC around any ode(x, u, p) model
+entry        one model entry point (``--model robot|cartpole|FILE.py:FUNC``) -> ModelLoop
+user_model   a user's model with names, ControllerSpec, the model's TOML file
+model_file   running FILE.py:FUNC (the loader of every --model option)
+operating_point  the closed loop's equilibrium from the plant's, trim
+builtin      built-in example models (the cart-pole)
 adrc_parts   an ADRC loop's plant inputs and its controller alone (FMU export)
 loop_run     any loop's set-point step and input disturbance (``track --model``)
 loop_checks  the divergence checks of a loop run (bounds, RK4 region, step doubling)
@@ -62,6 +67,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "mechanics": ("MechanicalModel", "christoffel_matrix", "lagrange_terms", "kkt_solution"),
     "derivation": ("DerivedRobotModel", "derive_robot"),
     "adrc": ("ADRCLoop", "ADRCSimulation", "adrc_controller", "controller_gains"),
+    "entry": ("ModelLoop", "resolve_model", "model_names", "with_observer_bandwidth"),
+    "user_model": ("NamedModel", "named_model", "ControllerSpec", "load_model_config"),
     "adrc_parts": ("ControllerAlone", "controller_alone", "plant_inputs"),
     "loop_run": ("InputDisturbance", "LoopSimulation", "simulate_loop"),
     "loop_metrics": ("StepMetrics", "step_metrics"),

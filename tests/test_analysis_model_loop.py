@@ -81,7 +81,9 @@ def test_margins_equal_python_control_on_the_full_cut_loop(case):
     (c,) = res.channels
     assert c.phase_margin_deg == pytest.approx(pm, rel=1e-9)
     assert c.gain_crossover_rad_s == pytest.approx(wgc, rel=1e-9)
-    assert c.delay_margin_s == pytest.approx(math.radians(pm) / wgc, rel=1e-9)
+    _, pms, _, _, wgcs, _ = control.stability_margins(L, epsw=MARGIN_EPSW, returnall=True)
+    delay = min(math.radians(p % 360.0) / w for p, w in zip(pms, wgcs))  # over every gain crossover
+    assert c.delay_margin_s == pytest.approx(delay, rel=1e-9)
     if math.isinf(c.gain_margin):
         assert not gm <= GAIN_MARGIN_INFINITE
     else:
@@ -136,6 +138,10 @@ def test_p_controlled_msd_has_an_infinite_gain_margin_and_null_in_json():
     m, cc, k, kp = 1.0, 0.4, 2.0, 5.0
     ref = np.roots([m, cc, k + kp])
     assert _rel(np.sort_complex(res.closed_loop.eigenvalues), np.sort_complex(ref)) <= 1e-12
+    # --set reaches a loop returned by the model file
+    stiff = analyse_model_loop(resolve_model(f"{PLANTS}:p_controlled_msd", parameters={"k": 4.0}))
+    ref = np.roots([m, cc, 4.0 + kp])
+    assert _rel(np.sort_complex(stiff.closed_loop.eigenvalues), np.sort_complex(ref)) <= 1e-12
 
 
 def test_json_form_has_the_robot_keys_and_named_matrices():
@@ -167,3 +173,24 @@ def test_package_exports_and_bode_takes_a_margin_result():
     fig = bode_figure({"L": L}, margins={"L": m})
     texts = [t.get_text() for ax in fig.axes for t in ax.texts]
     assert any(t.startswith(f"PM {m.phase_margin_deg:.1f}") for t in texts)
+
+
+def test_stability_margins_says_why_the_closed_loop_is_not_stable():
+    """The DC motor's speed loop cut at V: closed, its angle is an integrator no loop corrects."""
+    ml = _loop("motor", MOTOR_SPEED)
+    lin = linearise_function(
+        ml.loop.cut,
+        {"x": ml.x0, "u_p": [0.0], "u": ml.u0, "p": ml.p0},
+        states="x",
+        inputs=("u_p",),
+        outputs="u_c",
+        derivative="xdot",
+        state_names=ml.loop.states,
+    )
+    from dmeda_ctrl.analysis import stability_margins
+
+    L = control.ss(lin.A, lin.B, -lin.C, -lin.D, states=list(lin.state_names))
+    m = stability_margins(L)
+    assert m.closed_loop_stable is False
+    assert m.closed_loop_reason == "marginally stable: pole 0 from theta (not fed back)"
+    assert m.to_dict()["closed_loop_reason"] == m.closed_loop_reason
