@@ -15,6 +15,10 @@ user_model   a user's model with names, ControllerSpec, the model's TOML file
 model_file   running FILE.py:FUNC (the loader of every --model option)
 operating_point  the closed loop's equilibrium from the plant's, trim
 builtin      built-in example models (the cart-pole)
+adrc_parts   an ADRC loop's plant inputs and its controller alone (FMU export)
+loop_run     any loop's set-point step and input disturbance (``track --model``)
+loop_checks  the divergence checks of a loop run (bounds, RK4 region, step doubling)
+loop_metrics step-response metrics of any loop (rise/settling time, overshoot, IAE/ITAE)
 kinematic    Kanayama kinematic controller and its exact time derivative (paper Eq. 12)
 velocity     pluggable velocity-controller interface and registry
 baselines    the paper's baselines PSO-GA-PID, ACO-NN, GA-SMC
@@ -65,6 +69,9 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "adrc": ("ADRCLoop", "ADRCSimulation", "adrc_controller", "controller_gains"),
     "entry": ("ModelLoop", "resolve_model", "model_names", "with_observer_bandwidth"),
     "user_model": ("NamedModel", "named_model", "ControllerSpec", "load_model_config"),
+    "adrc_parts": ("ControllerAlone", "controller_alone", "plant_inputs"),
+    "loop_run": ("InputDisturbance", "LoopSimulation", "simulate_loop"),
+    "loop_metrics": ("StepMetrics", "step_metrics"),
     "reference": (
         "REFERENCE_NAMES",
         "TABLE_KEYS",
