@@ -39,8 +39,9 @@ from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.options import require_in_range, require_int, require_positive
 
 from .antwalk import Colony
-from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic, stagnation_counter
-from .mmas import check_window, colony_info, mmas_episode, new_colony
+from .base import Planner, PlanningProblem, RawPlan, Termination, stagnation_counter
+from .localsearch import HeuristicOptions
+from .mmas import colony_info, mmas_episode, new_colony
 
 __all__ = ["DEMMACOOptions", "DEMMACOPlanner", "PARAMETER_NAMES"]
 
@@ -49,11 +50,13 @@ PARAMETER_NAMES = ("alpha", "beta", "rho", "q0")
 
 
 @dataclass(frozen=True)
-class DEMMACOOptions:
+class DEMMACOOptions(HeuristicOptions):
     """Options of :class:`DEMMACOPlanner`.
 
-    Every default is stated here, and ``tests/test_documented_defaults.py`` holds
-    the code to it.
+    The heuristic and local-search options (``heuristic``, ``epsilon``, ``local_search``,
+    ``ls_window``, ``ls_radius``, ``ls_passes``, ``ls_ants``) are those of
+    :class:`~dmeda_ctrl.planners.localsearch.HeuristicOptions`, with its defaults, so the
+    inner colony reads what an :class:`~dmeda_ctrl.planners.mmas.MMASPlanner` reads.
 
     Attributes
     ----------
@@ -79,20 +82,11 @@ class DEMMACOOptions:
         a in τ_min = τ_max / a (> 1).
     deposit : str, default "iteration"
         ``"iteration"`` or ``"global"``.
-    heuristic : str, default "detour"
-        As in :class:`~dmeda_ctrl.planners.mmas.MMASOptions`.
-    epsilon : float, default 0.5
-        ε of the ``detour`` and oracle heuristics.
-    local_search : str, default "window"
-        ``window``, ``shortcut`` or ``none``.
-    ls_window : int, default 40
-        Window W of the window search (path cells, >= 2).
-    ls_radius : int, default 6
-        Corridor radius r of the window search (0..8 cells).
-    ls_passes : int, default 2
-        Passes of the window search.
-    ls_ants : int, default 1
-        Best ants of each iteration that the local search improves.
+
+    Raises
+    ------
+    ConfigError
+        A value out of the ranges above or of those of ``HeuristicOptions``.
     """
 
     population: int = 6
@@ -106,13 +100,6 @@ class DEMMACOOptions:
     q: float = 1.0
     tau_ratio: float = 50.0
     deposit: str = "iteration"
-    heuristic: str = "detour"
-    epsilon: float = 0.5
-    local_search: str = "window"
-    ls_window: int = 40
-    ls_radius: int = 6
-    ls_passes: int = 2
-    ls_ants: int = 1
 
     def __post_init__(self) -> None:
         require_int("population", self.population, 4)
@@ -139,11 +126,9 @@ class DEMMACOOptions:
             require_in_range(name, getattr(self, name), 0.0, 1.0)
         require_positive("q", self.q)
         require_in_range("tau_ratio", self.tau_ratio, 1.0, math.inf, low_open=True)
-        require_positive("epsilon", self.epsilon)
         if self.deposit not in ("iteration", "global"):
             raise ConfigError(f"deposit must be 'iteration' or 'global', got {self.deposit!r}")
-        object.__setattr__(self, "heuristic", check_heuristic(self.heuristic))
-        check_window(self)
+        super().__post_init__()
 
 
 class DEMMACOPlanner(Planner):

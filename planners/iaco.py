@@ -32,19 +32,21 @@ from dmeda_ctrl.options import (
 )
 
 from .antwalk import Colony, deposit_many
-from .base import Planner, PlanningProblem, RawPlan, Termination, check_heuristic, stagnation_counter
+from .base import Planner, PlanningProblem, RawPlan, Termination, stagnation_counter
 from .grid import octile_distance
-from .mmas import check_window, colony_info
+from .localsearch import HeuristicOptions
+from .mmas import colony_info
 
 __all__ = ["IACOOptions", "IACOPlanner"]
 
 
 @dataclass(frozen=True)
-class IACOOptions:
+class IACOOptions(HeuristicOptions):
     """Options of :class:`IACOPlanner` (the rules are in the module docstring).
 
-    Every default is stated here, and ``tests/test_documented_defaults.py`` holds
-    the code to it.
+    The heuristic and local-search options (``heuristic``, ``epsilon``, ``local_search``,
+    ``ls_window``, ``ls_radius``, ``ls_passes``, ``ls_ants``) are those of
+    :class:`~dmeda_ctrl.planners.localsearch.HeuristicOptions`, with its defaults.
 
     Attributes
     ----------
@@ -70,20 +72,11 @@ class IACOOptions:
         Iterations without improvement before ρ jumps back to ``rho_max``.
     tau_floor : float, default 0.001
         Pheromone floor, as a fraction of τ0.
-    heuristic : str, default "detour"
-        As in :class:`~dmeda_ctrl.planners.mmas.MMASOptions`.
-    epsilon : float, default 0.5
-        ε of the ``detour`` and oracle heuristics.
-    local_search : str, default "window"
-        ``window``, ``shortcut`` or ``none``.
-    ls_window : int, default 40
-        Window W of the window search (path cells, >= 2).
-    ls_radius : int, default 6
-        Corridor radius r of the window search (0..8 cells).
-    ls_passes : int, default 2
-        Passes of the window search.
-    ls_ants : int, default 1
-        Best ants of each iteration that the local search improves.
+
+    Raises
+    ------
+    ConfigError
+        A value out of the ranges above or of those of ``HeuristicOptions``.
     """
 
     n_ants: int = 10
@@ -97,13 +90,6 @@ class IACOOptions:
     rho_decay: float = 0.9
     stagnation_reset: int = 6
     tau_floor: float = 1e-3
-    heuristic: str = "detour"
-    epsilon: float = 0.5
-    local_search: str = "window"
-    ls_window: int = 40
-    ls_radius: int = 6
-    ls_passes: int = 2
-    ls_ants: int = 1
 
     def __post_init__(self) -> None:
         require_int("n_ants", self.n_ants, 1)
@@ -117,9 +103,7 @@ class IACOOptions:
         require_in_range("rho_min", self.rho_min, 0.0, self.rho_max, low_open=True)
         require_in_range("rho_decay", self.rho_decay, 0.0, 1.0, low_open=True)
         require_in_range("tau_floor", self.tau_floor, 0.0, 1.0, low_open=True)
-        require_positive("epsilon", self.epsilon)
-        object.__setattr__(self, "heuristic", check_heuristic(self.heuristic))
-        check_window(self)
+        super().__post_init__()
 
 
 class IACOPlanner(Planner):

@@ -26,14 +26,26 @@ shorter one) and is a legal cell path (every move is a move of the grid's neighb
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
+from dmeda_ctrl.errors import ConfigError
+from dmeda_ctrl.options import require_int, require_positive
+
 from ._numba import njit
 from .astar import _heur
+from .base import check_heuristic, check_local_search
 from .grid import GridMap
 
-__all__ = ["MAX_RADIUS", "LocalSearch", "improve_path", "path_cost_dirs"]
+__all__ = [
+    "MAX_RADIUS",
+    "LocalSearch",
+    "LocalSearchOptions",
+    "HeuristicOptions",
+    "improve_path",
+    "path_cost_dirs",
+]
 
 #: Largest corridor radius (cells) the bounded-window local search may use.
 MAX_RADIUS = 8
@@ -408,3 +420,91 @@ def improve_path(
         The improved path.
     """
     return LocalSearch(grid, window, radius, max_passes).improve(np.asarray(path, dtype=np.int64))
+
+
+@dataclass(frozen=True)
+class LocalSearchOptions:
+    """Options of the local search that improves a planner's best paths of each iteration.
+
+    The options of every planner with a local search inherit these fields, so
+    ``planner("pso-rrt", ls_window=20)`` and ``-o ls_window=20`` on the command line set
+    them by the same names for every planner.
+
+    Attributes
+    ----------
+    local_search : str, default "window"
+        ``window`` (the bounded-window search of :class:`LocalSearch`), ``shortcut`` (the
+        line-of-sight shortcut of :func:`~dmeda_ctrl.planners.postprocess.shortcut`) or
+        ``none``; ``True``/``False`` mean ``window``/``none``.
+    ls_window : int, default 40
+        Window W of the window search, in path cells (>= 2).
+    ls_radius : int, default 6
+        Corridor radius r of the window search, in cells (0 to :data:`MAX_RADIUS`).
+    ls_passes : int, default 2
+        Passes of the window search over the path at most (>= 1).
+    ls_ants : int, default 1
+        Best paths of each iteration that the local search improves (>= 1): the best ants
+        of a colony, the best particles' paths of PSO-RRT.
+
+    Raises
+    ------
+    ConfigError
+        An unknown local search or a value out of the ranges above.
+
+    See Also
+    --------
+    HeuristicOptions : these fields and the ant planners' heuristic.
+    """
+
+    local_search: str = "window"
+    ls_window: int = 40
+    ls_radius: int = 6
+    ls_passes: int = 2
+    ls_ants: int = 1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "local_search", check_local_search(self.local_search))
+        require_int("ls_window", self.ls_window, 2)
+        require_int("ls_radius", self.ls_radius, 0)
+        if self.ls_radius > MAX_RADIUS:
+            raise ConfigError(
+                f"ls_radius must be <= {MAX_RADIUS} (a bounded window around the path), got {self.ls_radius}"
+            )
+        require_int("ls_ants", self.ls_ants, 1)
+        require_int("ls_passes", self.ls_passes, 1)
+
+
+@dataclass(frozen=True)
+class HeuristicOptions(LocalSearchOptions):
+    """Options of the ant planners' heuristic η, with those of their local search.
+
+    The options of MMAS, DE-MMACO and IACO inherit these fields (and those of
+    :class:`LocalSearchOptions`), so the three colonies read the same information unless
+    told otherwise.
+
+    Attributes
+    ----------
+    heuristic : str, default "detour"
+        ``detour`` (the octile detour of the step), ``goal`` (octile distance to the goal),
+        ``local`` (the paper's 1/d) or the oracle ``cost-to-go`` (alias ``field``; guided by
+        an exact whole-map search); see :data:`~dmeda_ctrl.planners.base.HEURISTICS`.
+    epsilon : float, default 0.5
+        ε of the ``detour`` and oracle heuristics (η = 1/(detour + ε)), > 0.
+
+    Raises
+    ------
+    ConfigError
+        An unknown heuristic (with "did you mean") or ε <= 0.
+
+    See Also
+    --------
+    LocalSearchOptions : the inherited local-search fields.
+    """
+
+    heuristic: str = "detour"
+    epsilon: float = 0.5
+
+    def __post_init__(self) -> None:
+        require_positive("epsilon", self.epsilon)
+        object.__setattr__(self, "heuristic", check_heuristic(self.heuristic))
+        super().__post_init__()

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,21 +42,21 @@ from .base import (
     PlanningProblem,
     RawPlan,
     Termination,
-    check_heuristic,
-    check_local_search,
     stagnation_counter,
 )
 from .grid import octile_distance
+from .localsearch import HeuristicOptions, LocalSearchOptions
 
 __all__ = ["MMASOptions", "MMASPlanner", "mmas_iteration", "mmas_episode", "new_colony", "check_window"]
 
 
 @dataclass(frozen=True)
-class MMASOptions:
+class MMASOptions(HeuristicOptions):
     """Options of :class:`MMASPlanner`.
 
-    Every default is stated here, and ``tests/test_documented_defaults.py`` holds
-    the code to it.
+    The heuristic and local-search options (``heuristic``, ``epsilon``, ``local_search``,
+    ``ls_window``, ``ls_radius``, ``ls_passes``, ``ls_ants``) are those of
+    :class:`~dmeda_ctrl.planners.localsearch.HeuristicOptions`, with its defaults.
 
     Attributes
     ----------
@@ -77,22 +78,11 @@ class MMASOptions:
         ``"iteration"`` (iteration-best ant deposits) or ``"global"`` (global best).
     reinit_after : int, default 10
         Iterations without improvement before τ is reset to τ_max.
-    heuristic : str, default "detour"
-        ``detour`` (the octile detour of the step), ``goal`` (octile distance to the goal),
-        ``local`` (paper) or the oracle ``cost-to-go`` (alias ``field``; guided by an exact
-        whole-map search); see :data:`~dmeda_ctrl.planners.base.HEURISTICS`.
-    epsilon : float, default 0.5
-        ε of the ``detour`` and oracle heuristics (η = 1/(detour + ε)).
-    local_search : str, default "window"
-        ``window``, ``shortcut`` or ``none`` (``True``/``False`` = window/none).
-    ls_window : int, default 40
-        Window W of the window search, in path cells (>= 2).
-    ls_radius : int, default 6
-        Corridor radius r of the window search (0..8 cells).
-    ls_passes : int, default 2
-        Passes of the window search over the path.
-    ls_ants : int, default 1
-        Best ants of each iteration that the local search improves.
+
+    Raises
+    ------
+    ConfigError
+        A value out of the ranges above or of those of ``HeuristicOptions``.
     """
 
     n_ants: int = 10
@@ -104,13 +94,6 @@ class MMASOptions:
     tau_ratio: float = 50.0
     deposit: str = "iteration"
     reinit_after: int = 10
-    heuristic: str = "detour"
-    epsilon: float = 0.5
-    local_search: str = "window"
-    ls_window: int = 40
-    ls_radius: int = 6
-    ls_passes: int = 2
-    ls_ants: int = 1
 
     def __post_init__(self) -> None:
         require_int("n_ants", self.n_ants, 1)
@@ -121,36 +104,31 @@ class MMASOptions:
         require_in_range("q0", self.q0, 0.0, 1.0, high_open=True)
         require_positive("q", self.q)
         require_in_range("tau_ratio", self.tau_ratio, 1.0, math.inf, low_open=True)
-        require_positive("epsilon", self.epsilon)
         if self.deposit not in ("iteration", "global"):
             raise ConfigError(f"deposit must be 'iteration' or 'global', got {self.deposit!r}")
-        object.__setattr__(self, "heuristic", check_heuristic(self.heuristic))
-        check_window(self)
+        super().__post_init__()
 
 
 def check_window(options: Any) -> None:
     """Validate (and normalise) the local-search fields (``local_search``, ``ls_*``) of *options*.
 
+    .. deprecated::
+        The options of every planner with a local search inherit
+        :class:`~dmeda_ctrl.planners.localsearch.LocalSearchOptions`, which validates them;
+        this function goes in the next release.
+
     Parameters
     ----------
     options : frozen dataclass
-        Options with those four fields.
-
-    Returns
-    -------
-    None
+        Options with those five fields.
     """
-    from .localsearch import MAX_RADIUS
-
-    object.__setattr__(options, "local_search", check_local_search(options.local_search))
-    require_int("ls_window", options.ls_window, 2)
-    require_int("ls_radius", options.ls_radius, 0)
-    if options.ls_radius > MAX_RADIUS:
-        raise ConfigError(
-            f"ls_radius must be <= {MAX_RADIUS} (a bounded window around the path), got {options.ls_radius}"
-        )
-    require_int("ls_ants", options.ls_ants, 1)
-    require_int("ls_passes", options.ls_passes, 1)
+    warnings.warn(
+        "dmeda_ctrl.planners.mmas.check_window is deprecated: inherit "
+        "dmeda_ctrl.planners.localsearch.LocalSearchOptions, which validates the local-search fields",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    LocalSearchOptions.__post_init__(options)
 
 
 def new_colony(

@@ -39,8 +39,7 @@ from dmeda_ctrl.options import (
 
 from ._numba import njit
 from .base import Planner, PlanningProblem, RawPlan, Termination, stagnation_counter
-from .localsearch import LocalSearch
-from .mmas import check_window
+from .localsearch import LocalSearch, LocalSearchOptions
 from .postprocess import (
     _coords,
     _segment,
@@ -160,11 +159,13 @@ def rrt_tree(
 
 
 @dataclass(frozen=True)
-class PSORRTOptions:
+class PSORRTOptions(LocalSearchOptions):
     """Options of :class:`PSORRTPlanner` (the method is in the module docstring).
 
-    Every default is stated here, and ``tests/test_documented_defaults.py`` holds
-    the code to it.
+    The local-search options (``local_search``, ``ls_window``, ``ls_radius``,
+    ``ls_passes``, ``ls_ants``) are those of
+    :class:`~dmeda_ctrl.planners.localsearch.LocalSearchOptions`, with its defaults;
+    ``ls_ants`` counts the shortest RRT paths of a PSO iteration.
 
     Attributes
     ----------
@@ -184,16 +185,11 @@ class PSORRTOptions:
         PSO social coefficient.
     heuristic : str, default "none"
         PSO-RRT has no heuristic: ``"none"`` only.
-    local_search : str, default "window"
-        ``window``, ``shortcut`` or ``none``.
-    ls_window : int, default 40
-        Window W of the window search (path cells, >= 2).
-    ls_radius : int, default 6
-        Corridor radius r of the window search (0..8 cells).
-    ls_passes : int, default 2
-        Passes of the window search.
-    ls_ants : int, default 1
-        Best paths of each iteration that the local search improves.
+
+    Raises
+    ------
+    ConfigError
+        A value out of the ranges above or of those of ``LocalSearchOptions``.
     """
 
     particles: int = 6
@@ -204,14 +200,9 @@ class PSORRTOptions:
     c1: float = 1.5
     c2: float = 1.5
     heuristic: str = "none"
-    local_search: str = "window"
-    ls_window: int = 40
-    ls_radius: int = 6
-    ls_passes: int = 2
-    ls_ants: int = 1
 
     def __post_init__(self) -> None:
-        check_window(self)
+        super().__post_init__()
         require_int("particles", self.particles, 1)
         require_int("max_samples", self.max_samples, 1)
         lo, hi = (float(v) for v in self.goal_bias_range)

@@ -1,7 +1,8 @@
 """Documented defaults are the real ones.
 
 A numpydoc entry ``name : type, default VALUE`` (``Parameters`` or ``Attributes``) states a
-default.  Each planner's options class states every one of its defaults so, and each
+default.  Each planner's options class states every one of its defaults so (a field it
+inherits from a shared options class, in that class's docstring), and each
 planner class its default termination (``Default termination: ``Termination(...)````);
 some analysis functions and results state theirs.  These tests read the docstrings as a
 user would and hold the code to them: a changed default must change its documentation too.
@@ -42,6 +43,16 @@ def _documented(obj: object, section: str = "Attributes") -> dict[str, object]:
     return out
 
 
+def _documented_options(cls: type) -> dict[str, object]:
+    """``name -> default`` stated by options class *cls* and the option classes it inherits
+    from (a subclass's own statement wins, as its field would)."""
+    out: dict[str, object] = {}
+    for klass in reversed(cls.__mro__):
+        if dataclasses.is_dataclass(klass):
+            out.update(_documented(klass))
+    return out
+
+
 def _termination(cls: type) -> dict[str, object]:
     match = _TERMINATION.search(" ".join((cls.__doc__ or "").split()))
     if match is None:
@@ -74,10 +85,41 @@ def test_the_docstring_reader_reads_names_values_and_terminations():
     assert _termination(Example) == {}
 
 
+def test_the_options_reader_takes_an_inherited_default_from_the_class_that_states_it():
+    @dataclasses.dataclass(frozen=True)
+    class Shared:
+        """Shared.
+
+        Attributes
+        ----------
+        a : int, default 1
+        b : int, default 2
+        """
+
+        a: int = 1
+        b: int = 2
+
+    @dataclasses.dataclass(frozen=True)
+    class Own(Shared):
+        """Own.
+
+        Attributes
+        ----------
+        b : int, default 5
+        c : str, default "x"
+        """
+
+        b: int = 5
+        c: str = "x"
+
+    assert _documented_options(Own) == {"a": 1, "b": 5, "c": "x"}
+    assert _documented_options(Shared) == {"a": 1, "b": 2}
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_every_option_default_is_documented_and_true(name):
     options = PLANNERS.get(name).Options
-    documented = _documented(options)
+    documented = _documented_options(options)
     fields = {f.name: f.default for f in dataclasses.fields(options)}
     assert set(documented) == set(fields), f"{options.__name__}: undocumented {set(fields) - set(documented)}"
     built = options()  # the validated instance (tuples normalised to floats)

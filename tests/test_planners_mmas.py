@@ -11,6 +11,7 @@ at τ0 = Q/(ρ L) = τ_max, on-path entries stay at τ_max and every other entry
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -20,7 +21,14 @@ from dmeda_ctrl.planners.astar import astar_search
 from dmeda_ctrl.planners.base import PlanningProblem, planner
 from dmeda_ctrl.planners.grid import grid_map, octile_distance
 from dmeda_ctrl.planners.localsearch import MAX_RADIUS
-from dmeda_ctrl.planners.mmas import MMASOptions, MMASPlanner, mmas_episode, mmas_iteration, new_colony
+from dmeda_ctrl.planners.mmas import (
+    MMASOptions,
+    MMASPlanner,
+    check_window,
+    mmas_episode,
+    mmas_iteration,
+    new_colony,
+)
 
 
 def _corridor(n: int = 12) -> PlanningProblem:
@@ -301,6 +309,17 @@ def test_mmas_options_refuse_rho_zero_and_normalise_names():
     # the documented defaults: detour heuristic with ε = 0.5, window search, iteration-best
     o = MMASOptions()
     assert (o.heuristic, o.epsilon, o.local_search, o.deposit) == ("detour", 0.5, "window", "iteration")
+
+
+def test_check_window_is_deprecated_and_still_validates():
+    """``check_window`` (the old shared check) warns and validates as the options do."""
+    given = SimpleNamespace(local_search=True, ls_window=40, ls_radius=6, ls_passes=2, ls_ants=1)
+    with pytest.warns(DeprecationWarning, match="LocalSearchOptions"):
+        check_window(given)
+    assert given.local_search == "window"  # normalised in place, as before
+    given.ls_radius = MAX_RADIUS + 1
+    with pytest.warns(DeprecationWarning), pytest.raises(ConfigError, match="ls_radius must be <="):
+        check_window(given)
 
 
 # --------------------------------------------------------------------------- MMAS run
