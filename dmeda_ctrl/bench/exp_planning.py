@@ -186,43 +186,45 @@ def fig7(ctx: BenchContext) -> ExperimentResult:
 # Fig. 8, Table 2's planning rows and the planning suite live in :mod:`.exp_paths`
 # (equal-information, equal-walk comparisons); re-exported here for the registry.
 # --------------------------------------------------------------------------- performance suites
-def _speed_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
-    """The side-by-side table of ``dmeda bench speed``."""
+def _speed_row(
+    label: str, seconds: Any, simulated: float | None, note: str = "", rate: float | None = None
+) -> dict[str, Any]:
+    """One row of the speed table; the real-time factor is *simulated* / *seconds* unless given."""
+    if rate is None and seconds and simulated:
+        rate = simulated / seconds
+    return {"quantity": label, "seconds": seconds, "realtime_factor": rate, "note": note}
+
+
+def _integration_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
+    """Integration alone (native loop, mapaccum), the recording chunk and repeated simulate."""
     T = data["duration_s"]
-
-    def row(label: str, seconds: Any, simulated: float | None, note: str = "") -> dict[str, Any]:
-        rate = simulated / seconds if seconds and simulated else None
-        return {"quantity": label, "seconds": seconds, "realtime_factor": rate, "note": note}
-
-    integ = data["integration_s"]
-    rows = [
-        row(
-            f"integration alone ({T:g} s, bare RK4 states, native loop)"
-            if data.get("integration_native")
-            else f"integration alone ({T:g} s, bare RK4 states, mapaccum: no native loop)",
-            integ,
+    loop = "native loop" if data.get("integration_native") else "mapaccum: no native loop"
+    return [
+        _speed_row(
+            f"integration alone ({T:g} s, bare RK4 states, {loop})",
+            data["integration_s"],
             T,
             "reference of the ratios",
         ),
-        row(
+        _speed_row(
             "integration alone as a compiled CasADi mapaccum chunk",
             data["integration_mapaccum_s"],
             T,
             f"{data['integration_mapaccum_over_native']:.2f}x the native loop (CPU)",
         ),
-        row(
+        _speed_row(
             "recording chunk (states + every output per step, as simulate runs it)",
             data["recording_chunk_s"],
             T,
             f"outputs {100 * data['outputs_share']:.0f} % of the integration (CPU)",
         ),
-        row(
+        _speed_row(
             "repeated simulate, monitor off",
             data["simulate_no_monitor_s"],
             T,
             f"metrics {100 * data['metrics_share']:.0f} % (CPU)",
         ),
-        row(
+        _speed_row(
             "repeated simulate (cached simulator, monitor on)",
             data["simulate_s"],
             T,
@@ -230,9 +232,14 @@ def _speed_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
             f"{100 * data['monitor_share_measured_inside']:.1f} % timed inside (set-up and checks)",
         ),
     ]
+
+
+def _track_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
+    """``dmeda track`` end to end, its start-up and the bound they allow (those measured)."""
+    rows = []
     if "track_wall_s" in data:
         rows.append(
-            row(
+            _speed_row(
                 f"dmeda track {data['track_duration_s']:g} s end to end (fresh process, bytecode cached as installed)",
                 data["track_wall_s"],
                 data["track_duration_s"],
@@ -240,47 +247,63 @@ def _speed_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
             )
         )
     if "track_startup_wall_s" in data:
-        rows.append(row("dmeda track start-up (0.1 s run)", data["track_startup_wall_s"], None))
+        rows.append(_speed_row("dmeda track start-up (0.1 s run)", data["track_startup_wall_s"], None))
     if "track_bound_realtime_factor" in data:
+        attainable = "attainable)" if data["track_goal_attainable"] else "not attainable here)"
         rows.append(
-            {
-                "quantity": "dmeda track bound: start-up + integration alone",
-                "seconds": None,
-                "realtime_factor": data["track_bound_realtime_factor"],
-                "note": "the fastest end-to-end run this machine allows (goal 2000x "
-                + ("attainable)" if data["track_goal_attainable"] else "not attainable here)"),
-            }
+            _speed_row(
+                "dmeda track bound: start-up + integration alone",
+                None,
+                None,
+                "the fastest end-to-end run this machine allows (goal 2000x " + attainable,
+                rate=data["track_bound_realtime_factor"],
+            )
         )
+    return rows
+
+
+def _throughput_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
+    """Batch throughput per thread count, the batch's gain and the sweep (those measured)."""
+    T = data["duration_s"]
+    rows = []
     for threads in (1, 2):
         key = f"batch_{threads}_thread_runs_per_s"
         if key in data:
             rows.append(
-                {
-                    "quantity": f"batch throughput, {threads} thread(s)",
-                    "seconds": None,
-                    "realtime_factor": data[key] * T,
-                    "note": f"{data[key + '_per_core']:.3g} runs/s per core",
-                }
+                _speed_row(
+                    f"batch throughput, {threads} thread(s)",
+                    None,
+                    None,
+                    f"{data[key + '_per_core']:.3g} runs/s per core",
+                    rate=data[key] * T,
+                )
             )
     if "batch_2_threads_over_single" in data:
         rows.append(
-            {
-                "quantity": "batch (2 threads) / single-run throughput",
-                "seconds": None,
-                "realtime_factor": None,
-                "note": f"{data['batch_2_threads_over_single']:.2f}x (goal 1.6x)",
-            }
+            _speed_row(
+                "batch (2 threads) / single-run throughput",
+                None,
+                None,
+                f"{data['batch_2_threads_over_single']:.2f}x (goal 1.6x)",
+            )
         )
     if "sweep_runs_per_s" in data:
         rows.append(
-            {
-                "quantity": f"sweep ({data['sweep_runs']} runs x {data['sweep_duration_s']:g} s)",
-                "seconds": data["sweep_wall_s"],
-                "realtime_factor": data["sweep_runs_per_s"] * data["sweep_duration_s"],
-                "note": f"{data['sweep_runs_per_s']:.3g} runs/s",
-            }
+            _speed_row(
+                f"sweep ({data['sweep_runs']} runs x {data['sweep_duration_s']:g} s)",
+                data["sweep_wall_s"],
+                None,
+                f"{data['sweep_runs_per_s']:.3g} runs/s",
+                rate=data["sweep_runs_per_s"] * data["sweep_duration_s"],
+            )
         )
     return rows
+
+
+def _speed_rows(data: dict[str, Any]) -> list[dict[str, Any]]:
+    """The side-by-side table of ``dmeda bench speed``: integration and simulate, then the
+    end-to-end, batch and sweep measurements the record holds."""
+    return _integration_rows(data) + _track_rows(data) + _throughput_rows(data)
 
 
 def speed(ctx: BenchContext) -> ExperimentResult:

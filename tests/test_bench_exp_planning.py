@@ -1,0 +1,151 @@
+"""The optimisation and planning experiments of ``dmeda bench`` (``dmeda_ctrl/bench/exp_planning.py``):
+the side-by-side table of ``dmeda bench speed`` from a measurement record."""
+
+from __future__ import annotations
+
+import pytest
+
+from dmeda_ctrl.bench.exp_planning import _speed_rows
+
+#: The keys ``speed_benchmark`` always records (values chosen so every ratio is exact).
+_CORE = {
+    "duration_s": 20.0,
+    "integration_s": 0.5,
+    "integration_native": True,
+    "integration_mapaccum_s": 0.8,
+    "integration_mapaccum_over_native": 1.6,
+    "recording_chunk_s": 0.625,
+    "outputs_share": 0.25,
+    "simulate_no_monitor_s": 0.4,
+    "metrics_share": 0.125,
+    "simulate_s": 1.0,
+    "simulate_over_integration": 1.25,
+    "monitor_share": 0.0375,
+    "monitor_share_measured_inside": 0.0125,
+}
+#: The keys of the end-to-end, batch and sweep measurements (present when measured).
+_OPTIONAL = {
+    "track_duration_s": 60.0,
+    "track_wall_s": 2.0,
+    "track_inside_s": 1.5,
+    "track_startup_wall_s": 0.5,
+    "track_bound_realtime_factor": 2400.0,
+    "track_goal_attainable": True,
+    "batch_1_thread_runs_per_s": 2.0,
+    "batch_1_thread_runs_per_s_per_core": 2.0,
+    "batch_2_thread_runs_per_s": 3.5,
+    "batch_2_thread_runs_per_s_per_core": 1.75,
+    "batch_2_threads_over_single": 1.75,
+    "sweep_runs": 8,
+    "sweep_duration_s": 10.0,
+    "sweep_wall_s": 4.0,
+    "sweep_runs_per_s": 2.0,
+}
+
+_CORE_ROWS = [
+    {
+        "quantity": "integration alone (20 s, bare RK4 states, native loop)",
+        "seconds": 0.5,
+        "realtime_factor": 40.0,
+        "note": "reference of the ratios",
+    },
+    {
+        "quantity": "integration alone as a compiled CasADi mapaccum chunk",
+        "seconds": 0.8,
+        "realtime_factor": 25.0,
+        "note": "1.60x the native loop (CPU)",
+    },
+    {
+        "quantity": "recording chunk (states + every output per step, as simulate runs it)",
+        "seconds": 0.625,
+        "realtime_factor": 32.0,
+        "note": "outputs 25 % of the integration (CPU)",
+    },
+    {
+        "quantity": "repeated simulate, monitor off",
+        "seconds": 0.4,
+        "realtime_factor": 50.0,
+        "note": "metrics 12 % (CPU)",
+    },
+    {
+        "quantity": "repeated simulate (cached simulator, monitor on)",
+        "seconds": 1.0,
+        "realtime_factor": 20.0,
+        "note": "1.25x the integration (CPU); monitor 3.8 % (CPU), 1.2 % timed inside (set-up and checks)",
+    },
+]
+
+_OPTIONAL_ROWS = [
+    {
+        "quantity": "dmeda track 60 s end to end (fresh process, bytecode cached as installed)",
+        "seconds": 2.0,
+        "realtime_factor": 30.0,
+        "note": "1.5 s inside run()",
+    },
+    {"quantity": "dmeda track start-up (0.1 s run)", "seconds": 0.5, "realtime_factor": None, "note": ""},
+    {
+        "quantity": "dmeda track bound: start-up + integration alone",
+        "seconds": None,
+        "realtime_factor": 2400.0,
+        "note": "the fastest end-to-end run this machine allows (goal 2000x attainable)",
+    },
+    {
+        "quantity": "batch throughput, 1 thread(s)",
+        "seconds": None,
+        "realtime_factor": 40.0,
+        "note": "2 runs/s per core",
+    },
+    {
+        "quantity": "batch throughput, 2 thread(s)",
+        "seconds": None,
+        "realtime_factor": 70.0,
+        "note": "1.75 runs/s per core",
+    },
+    {
+        "quantity": "batch (2 threads) / single-run throughput",
+        "seconds": None,
+        "realtime_factor": None,
+        "note": "1.75x (goal 1.6x)",
+    },
+    {
+        "quantity": "sweep (8 runs x 10 s)",
+        "seconds": 4.0,
+        "realtime_factor": 20.0,
+        "note": "2 runs/s",
+    },
+]
+
+
+def test_speed_rows_of_a_full_record_by_hand():
+    """Every row of a record with every measurement; the real-time factors are simulated
+    time over seconds (T / s), the batch's and the sweep's runs per second times the run's
+    duration."""
+    rows = _speed_rows({**_CORE, **_OPTIONAL})
+    assert [r["quantity"] for r in rows] == [r["quantity"] for r in _CORE_ROWS + _OPTIONAL_ROWS]
+    for got, want in zip(rows, _CORE_ROWS + _OPTIONAL_ROWS):
+        assert got.keys() == want.keys()
+        assert got["note"] == want["note"]
+        for key in ("seconds", "realtime_factor"):
+            assert got[key] == (None if want[key] is None else pytest.approx(want[key], rel=1e-12)), got
+
+
+def test_speed_rows_leave_out_what_was_not_measured():
+    rows = _speed_rows(dict(_CORE))
+    assert [r["quantity"] for r in rows] == [r["quantity"] for r in _CORE_ROWS]
+    no_native = _speed_rows({**_CORE, "integration_native": False})
+    assert no_native[0]["quantity"] == "integration alone (20 s, bare RK4 states, mapaccum: no native loop)"
+
+
+def test_speed_rows_say_when_the_track_goal_is_not_attainable():
+    record = {**_CORE, "track_bound_realtime_factor": 900.0, "track_goal_attainable": False}
+    (bound,) = [r for r in _speed_rows(record) if r["quantity"].startswith("dmeda track bound")]
+    assert bound["note"].endswith("(goal 2000x not attainable here)")
+    assert bound["realtime_factor"] == 900.0
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_speed_rows_show_each_batch_measurement_alone(threads):
+    key = f"batch_{threads}_thread_runs_per_s"
+    rows = _speed_rows({**_CORE, key: 4.0, key + "_per_core": 4.0 / threads})
+    assert [r["quantity"] for r in rows[len(_CORE_ROWS) :]] == [f"batch throughput, {threads} thread(s)"]
+    assert rows[-1]["realtime_factor"] == pytest.approx(80.0, rel=1e-12)
