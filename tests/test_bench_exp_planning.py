@@ -1,11 +1,36 @@
 """The optimisation and planning experiments of ``dmeda bench`` (``dmeda_ctrl/bench/exp_planning.py``):
-the side-by-side table of ``dmeda bench speed`` from a measurement record."""
+the side-by-side table of ``dmeda bench speed`` from a measurement record.
+
+The measurements (``speed_benchmark``, ``sweep_benchmark``) are replaced by a record given
+here, so the table is checked against numbers known by hand, without running them.
+"""
 
 from __future__ import annotations
 
 import pytest
 
-from dmeda_ctrl.bench.exp_planning import _speed_rows
+from dmeda_ctrl.analysis import robustness
+from dmeda_ctrl.bench.exp_planning import speed
+from dmeda_ctrl.bench.results import BenchContext
+from dmeda_ctrl.models import benchmark
+
+
+@pytest.fixture
+def speed_table(monkeypatch, tmp_path):
+    """``record -> rows`` of the side-by-side table ``speed`` builds from *record*."""
+
+    def rows(record):
+        sweep = {k: v for k, v in record.items() if k.startswith("sweep_")}
+        rest = {k: v for k, v in record.items() if k not in sweep}
+        monkeypatch.setattr(benchmark, "speed_benchmark", lambda quick: dict(rest))
+        monkeypatch.setattr(robustness, "sweep_benchmark", lambda runs, duration: dict(sweep))
+        result = speed(BenchContext(tmp_path, quick=True))
+        (table,) = [t for t in result.tables if t.name == "speed_summary_timing"]
+        assert result.data == record
+        return table.rows
+
+    return rows
+
 
 #: The keys ``speed_benchmark`` always records (values chosen so every ratio is exact).
 _CORE = {
@@ -116,11 +141,11 @@ _OPTIONAL_ROWS = [
 ]
 
 
-def test_speed_rows_of_a_full_record_by_hand():
+def testspeed_table_of_a_full_record_by_hand(speed_table):
     """Every row of a record with every measurement; the real-time factors are simulated
     time over seconds (T / s), the batch's and the sweep's runs per second times the run's
     duration."""
-    rows = _speed_rows({**_CORE, **_OPTIONAL})
+    rows = speed_table({**_CORE, **_OPTIONAL})
     assert [r["quantity"] for r in rows] == [r["quantity"] for r in _CORE_ROWS + _OPTIONAL_ROWS]
     for got, want in zip(rows, _CORE_ROWS + _OPTIONAL_ROWS):
         assert got.keys() == want.keys()
@@ -129,23 +154,23 @@ def test_speed_rows_of_a_full_record_by_hand():
             assert got[key] == (None if want[key] is None else pytest.approx(want[key], rel=1e-12)), got
 
 
-def test_speed_rows_leave_out_what_was_not_measured():
-    rows = _speed_rows(dict(_CORE))
+def testspeed_table_leave_out_what_was_not_measured(speed_table):
+    rows = speed_table(dict(_CORE))
     assert [r["quantity"] for r in rows] == [r["quantity"] for r in _CORE_ROWS]
-    no_native = _speed_rows({**_CORE, "integration_native": False})
+    no_native = speed_table({**_CORE, "integration_native": False})
     assert no_native[0]["quantity"] == "integration alone (20 s, bare RK4 states, mapaccum: no native loop)"
 
 
-def test_speed_rows_say_when_the_track_goal_is_not_attainable():
+def testspeed_table_say_when_the_track_goal_is_not_attainable(speed_table):
     record = {**_CORE, "track_bound_realtime_factor": 900.0, "track_goal_attainable": False}
-    (bound,) = [r for r in _speed_rows(record) if r["quantity"].startswith("dmeda track bound")]
+    (bound,) = [r for r in speed_table(record) if r["quantity"].startswith("dmeda track bound")]
     assert bound["note"].endswith("(goal 2000x not attainable here)")
     assert bound["realtime_factor"] == 900.0
 
 
 @pytest.mark.parametrize("threads", [1, 2])
-def test_speed_rows_show_each_batch_measurement_alone(threads):
+def testspeed_table_show_each_batch_measurement_alone(speed_table, threads):
     key = f"batch_{threads}_thread_runs_per_s"
-    rows = _speed_rows({**_CORE, key: 4.0, key + "_per_core": 4.0 / threads})
+    rows = speed_table({**_CORE, key: 4.0, key + "_per_core": 4.0 / threads})
     assert [r["quantity"] for r in rows[len(_CORE_ROWS) :]] == [f"batch throughput, {threads} thread(s)"]
     assert rows[-1]["realtime_factor"] == pytest.approx(80.0, rel=1e-12)
