@@ -141,7 +141,7 @@ _OPTIONAL_ROWS = [
 ]
 
 
-def testspeed_table_of_a_full_record_by_hand(speed_table):
+def test_speed_table_of_a_full_record_by_hand(speed_table):
     """Every row of a record with every measurement; the real-time factors are simulated
     time over seconds (T / s), the batch's and the sweep's runs per second times the run's
     duration."""
@@ -154,14 +154,14 @@ def testspeed_table_of_a_full_record_by_hand(speed_table):
             assert got[key] == (None if want[key] is None else pytest.approx(want[key], rel=1e-12)), got
 
 
-def testspeed_table_leave_out_what_was_not_measured(speed_table):
+def test_speed_table_leaves_out_what_was_not_measured(speed_table):
     rows = speed_table(dict(_CORE))
     assert [r["quantity"] for r in rows] == [r["quantity"] for r in _CORE_ROWS]
     no_native = speed_table({**_CORE, "integration_native": False})
     assert no_native[0]["quantity"] == "integration alone (20 s, bare RK4 states, mapaccum: no native loop)"
 
 
-def testspeed_table_say_when_the_track_goal_is_not_attainable(speed_table):
+def test_speed_table_says_when_the_track_goal_is_not_attainable(speed_table):
     record = {**_CORE, "track_bound_realtime_factor": 900.0, "track_goal_attainable": False}
     (bound,) = [r for r in speed_table(record) if r["quantity"].startswith("dmeda track bound")]
     assert bound["note"].endswith("(goal 2000x not attainable here)")
@@ -169,7 +169,7 @@ def testspeed_table_say_when_the_track_goal_is_not_attainable(speed_table):
 
 
 @pytest.mark.parametrize("threads", [1, 2])
-def testspeed_table_show_each_batch_measurement_alone(speed_table, threads):
+def test_speed_table_shows_each_batch_measurement_alone(speed_table, threads):
     key = f"batch_{threads}_thread_runs_per_s"
     rows = speed_table({**_CORE, key: 4.0, key + "_per_core": 4.0 / threads})
     assert [r["quantity"] for r in rows[len(_CORE_ROWS) :]] == [f"batch throughput, {threads} thread(s)"]
