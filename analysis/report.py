@@ -669,7 +669,7 @@ def build_report_data(
         Observer gains analysed (see :func:`eso_choice`); the other of paper/recommended
         is shown beside them.
     quick : bool
-        Coarser sweeps and a 120 s square-wave run (tests, CI).
+        Coarser sweeps and a 120 s square-wave run (a quick look, not the full resolution).
     simulate_square : bool
         Run the nonlinear simulations (square wave, residual oscillation, noise).
 
@@ -730,7 +730,7 @@ def write_report(
     eso : {"paper", "recommended", "config"} or ESOGains
         Observer gains analysed; the other of paper/recommended is shown beside them.
     quick : bool
-        Coarser sweeps and a 120 s square-wave run (tests, CI).
+        Coarser sweeps and a 120 s square-wave run (a quick look, not the full resolution).
     png : bool
         Also write each figure as a PNG file.
     svg : bool

@@ -16,8 +16,8 @@ the path stays simple).  Passes over the path repeat until one changes nothing o
 So the local search reads the map only inside the union of the windows: every cell whose
 neighbour row it reads is within Chebyshev distance ``r`` of a cell of the path it was
 given (for an ant, a cell the ant visited).
-:func:`improve_path` records those cells in a caller's ``reads`` array, which the tests use
-to prove that the default planner uses no whole-map information.
+:class:`LocalSearch` records those cells in its ``reads`` array, so a caller can check that
+the default planner uses no whole-map information.
 
 The result is never longer than the input (a segment is replaced only by a strictly
 shorter one) and is a legal cell path (every move is a move of the grid's neighbour table).

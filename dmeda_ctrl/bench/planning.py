@@ -5,7 +5,7 @@ Fair comparisons: equal information, equal budget
 Every comparison runs *configurations* (:func:`configurations`) that share one heuristic
 family and one local search, at the same walk budget ``Termination(max_evaluations=W)``
 (ant walks; PSO-RRT: RRT path constructions), without any other stopping rule, so every
-run spends exactly ``W`` walks (the tables carry the walk counts and a test checks them):
+run spends exactly ``W`` walks (the tables carry the walk counts, so a reader can check it):
 
 * ``own``    — DE-MMACO, MMAS, IACO with the ``detour`` heuristic (the goal's position
   only) + the bounded-window local search; PSO-RRT (no heuristic) with the same local

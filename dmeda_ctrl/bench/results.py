@@ -94,7 +94,8 @@ class BenchContext:
     out : Path
         Output folder.
     quick : bool
-        Small budgets (tests, CI).
+        Small budgets (a quick check that every experiment runs; numbers not comparable
+        with the paper's).
     runs : int or None
         ``--runs``: repeats of every stochastic experiment (None: each experiment's default).
     seed : int

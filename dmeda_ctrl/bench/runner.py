@@ -122,7 +122,7 @@ class Executor:
         Processes of the local pool (``process``) — ignored by ``serial``.
     scheduler : str, optional
         dask.distributed scheduler address (``dask``); a ``distributed.Client`` object is
-        accepted too (tests pass one bound to a ``LocalCluster``).
+        accepted too (e.g. one bound to a ``distributed.LocalCluster``).
     progress : bool
         Show a tqdm bar on stderr.
     """

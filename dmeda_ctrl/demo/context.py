@@ -28,7 +28,8 @@ class DemoContext:
     rng : numpy.random.Generator
         The run's one random generator (made from *seed* by :func:`dmeda_ctrl.rng.make_rng`).
     quick : bool
-        Use small budgets (tests, CI).
+        Use small budgets (a quick check that every stage runs; numbers not comparable
+        with the paper's).
     results : dict
         Summaries of the stages that ran so far, by stage name.
     """

@@ -489,7 +489,7 @@ def minimize(
 
 @register
 class RandomSearch(Optimizer):
-    """Uniform random search (the null baseline for property tests)."""
+    """Uniform random search (the null baseline the other optimisers are compared with)."""
 
     @dataclass(frozen=True)
     class Options:
