@@ -188,7 +188,27 @@ def astar_search(grid: GridMap, start: int, goal: int, heuristic: bool = True) -
     Returns
     -------
     SearchResult
-        Path (empty if unreachable), its length and the expansion count.
+        ``path`` (linear indices, empty if the goal is unreachable), its ``length``
+        (``inf`` then) and ``expanded``, the number of cells expanded.
+
+    See Also
+    --------
+    cost_to_go : the distance of every cell to a goal.
+    AStarPlanner : the same search behind the :class:`~dmeda_ctrl.planners.base.Planner`
+        interface (cell coordinates, smoothing, timing).
+    dmeda_ctrl.planners.grid.octile_distance : the heuristic.
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.planners import astar_search, grid_map
+    >>> grid = grid_map([[0, 0, 0, 0],
+    ...                  [0, 1, 1, 0],
+    ...                  [0, 0, 0, 0]])
+    >>> result = astar_search(grid, grid.index((0, 0)), grid.index((3, 2)))
+    >>> result.found, result.length
+    (True, 5.0)
+    >>> grid.cells(result.path)
+    [(0, 0), (1, 0), (2, 0), (3, 0), (3, 1), (3, 2)]
     """
     n = grid.n_cells
     g, f, parent, pos, heap, closed = _buffers(n)
@@ -230,7 +250,24 @@ def cost_to_go(grid: GridMap, goal: int) -> np.ndarray:
     Returns
     -------
     np.ndarray
-        ``(n_cells,)`` distances to the goal.
+        ``(n_cells,)`` shortest path lengths to the goal by linear index (``inf`` for
+        obstacles and cells cut off from it).
+
+    See Also
+    --------
+    astar_search : one shortest path.
+    octile_field : the same without obstacles (a lower bound).
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.planners import cost_to_go, grid_map
+    >>> grid = grid_map([[0, 0, 0, 0],
+    ...                  [0, 1, 1, 0],
+    ...                  [0, 0, 0, 0]])
+    >>> cost_to_go(grid, grid.index((3, 2))).reshape(grid.shape)
+    array([[ 5.,  4.,  3.,  2.],
+           [ 4., inf, inf,  1.],
+           [ 3.,  2.,  1.,  0.]])
     """
     n = grid.n_cells
     g, f, parent, pos, heap, closed = _buffers(n)
@@ -254,7 +291,8 @@ def octile_field(grid: GridMap, goal: int) -> np.ndarray:
     Returns
     -------
     np.ndarray
-        ``(n_cells,)`` octile distances to the goal.
+        ``(n_cells,)`` octile distances to the goal by linear index, a lower bound on
+        :func:`cost_to_go`.
     """
     coords = np.stack(np.unravel_index(np.arange(grid.n_cells), grid.shape)[::-1], axis=1)
     target = np.array(grid.cell(goal))
@@ -291,6 +329,26 @@ class AStarPlanner(Planner):
     """A* with the octile heuristic: the optimum every other planner is compared with.
 
     Default termination: ``Termination(max_iterations=1, stagnation=None)`` (one search).
+
+    See Also
+    --------
+    astar_search : the search on linear indices.
+    dmeda_ctrl.planners.base.planner : builds any planner by name (``"astar"``).
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.planners import PlanningProblem, grid_map
+    >>> from dmeda_ctrl.planners.astar import AStarPlanner
+    >>> grid = grid_map([[0, 0, 0, 0],
+    ...                  [0, 1, 1, 0],
+    ...                  [0, 0, 0, 0]])
+    >>> result = AStarPlanner().solve(PlanningProblem(grid, (0, 0), (3, 2)))
+    >>> result.length, result.path
+    (5.0, [(0, 0), (1, 0), (2, 0), (3, 0), (3, 1), (3, 2)])
+    >>> result.smoothed_path                      # the line-of-sight shortcut
+    [(0, 0), (3, 0), (3, 2)]
+    >>> result.info["expanded"] <= grid.n_cells
+    True
     """
 
     name = "astar"

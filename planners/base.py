@@ -98,6 +98,31 @@ class PlanningProblem:
         The map.
     start, goal : sequence of int
         Cells in coordinates (x, y[, z]).
+
+    Raises
+    ------
+    MapError
+        *grid* is not a :class:`GridMap`, or a cell has the wrong dimension, lies outside
+        the map or in an obstacle (the message names which).
+
+    See Also
+    --------
+    planner : builds the algorithm that solves it.
+    dmeda_ctrl.planners.grid.grid_map : builds the map.
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.planners import PlanningProblem, grid_map
+    >>> grid = grid_map([[0, 0, 0, 0],
+    ...                  [0, 1, 1, 0],
+    ...                  [0, 0, 0, 0]])
+    >>> problem = PlanningProblem(grid, [0, 0], (3, 2))
+    >>> problem.start, problem.goal_index
+    ((0, 0), 11)
+    >>> PlanningProblem(grid, (1, 1), (3, 2))
+    Traceback (most recent call last):
+    ...
+    dmeda_ctrl.errors.MapError: start (1,1) is inside an obstacle
     """
 
     grid: GridMap
@@ -176,7 +201,7 @@ class PlanResult:
         Returns
         -------
         dict[str, Any]
-            JSON-ready mapping.
+            Every field but ``pheromone``; cells as lists, infinite lengths as ``None``.
         """
         out = asdict(self)
         out.pop("pheromone")
@@ -253,7 +278,7 @@ class Planner:
         Returns
         -------
         Planner
-            This planner.
+            This planner, so that ``planner("mmas").warm_up()`` chains.
         """
         from .grid import grid_map
 
@@ -280,7 +305,34 @@ class Planner:
         Returns
         -------
         PlanResult
-            Path, raw and smoothed lengths, timings, history and algorithm info.
+            ``found=False`` (and an empty path) for an unreachable goal, never an exception;
+            the same *seed* gives the same path.
+
+        Raises
+        ------
+        MapError
+            *problem* is not a :class:`PlanningProblem`.
+        ConfigError
+            *pheromone* has another shape than ``problem.grid.neighbours``.
+
+        See Also
+        --------
+        planner : builds a planner by name.
+
+        Examples
+        --------
+        >>> from dmeda_ctrl.planners import PlanningProblem, grid_map, planner
+        >>> grid = grid_map([[0, 0, 0, 0],
+        ...                  [0, 1, 1, 0],
+        ...                  [0, 0, 0, 0]])
+        >>> mmas = planner("mmas", n_ants=4)
+        >>> first = mmas.solve(PlanningProblem(grid, (0, 0), (3, 2)), seed=3)
+        >>> again = mmas.solve(PlanningProblem(grid, (0, 0), (3, 2)), seed=3)
+        >>> first.found, first.length, first.path == again.path
+        (True, 5.0, True)
+        >>> walled = grid_map([[0, 1, 0]])
+        >>> mmas.solve(PlanningProblem(walled, (0, 0), (2, 0)), seed=0).found
+        False
         """
         from .postprocess import path_length_indices, remove_loops, shortcut
 
@@ -350,6 +402,7 @@ def stagnation_counter(term: Termination, best: float = math.inf) -> Stagnation:
     Returns
     -------
     Stagnation
+        A fresh count: its ``update(best)`` gives the iterations since the last gain.
     """
     return Stagnation(max(term.stagnation_tol, LENGTH_TOL), best)
 
@@ -365,7 +418,19 @@ def planner_class(name: str) -> type[Planner]:
     Returns
     -------
     type[Planner]
-        The class.
+        The class, not an instance: its ``Options`` and ``default_termination`` describe
+        the planner.
+
+    See Also
+    --------
+    planner : an instance, with options.
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.planners.base import planner_class
+    >>> cls = planner_class("demmaco")            # an alias of "de-mmaco"
+    >>> cls.name, cls.default_termination.max_evaluations
+    ('de-mmaco', 400)
     """
     return PLANNERS[name]
 
@@ -377,11 +442,6 @@ def planner(
     **overrides: Any,
 ) -> Planner:
     """Build the planner *name* (one of :data:`PLANNERS`) with options.
-
-    Examples
-    --------
-    >>> p = planner("mmas", n_ants=8, heuristic="goal")            # doctest: +SKIP
-    >>> result = p.solve(PlanningProblem(grid, (0, 0), (9, 9)), seed=1)   # doctest: +SKIP
 
     Parameters
     ----------
@@ -397,7 +457,35 @@ def planner(
     Returns
     -------
     Planner
-        The planner.
+        Ready to :meth:`~Planner.solve` any number of problems.
+
+    Raises
+    ------
+    ConfigError
+        An unknown planner or option name (with "did you mean") or a value out of range.
+
+    See Also
+    --------
+    planner_class : the class registered under a name.
+    Planner.solve : plans a path.
+    PLANNERS : the names.
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.planners import PlanningProblem, grid_map, planner
+    >>> grid = grid_map([[0, 0, 0, 0],
+    ...                  [0, 1, 1, 0],
+    ...                  [0, 0, 0, 0]])
+    >>> p = planner("mmas", n_ants=8, heuristic="goal")
+    >>> p.options.n_ants, p.termination.max_evaluations   # the default budget: 400 walks
+    (8, 400)
+    >>> result = p.solve(PlanningProblem(grid, (0, 0), (3, 2)), seed=1)
+    >>> result.found, result.length
+    (True, 5.0)
+    >>> planner("mmas", n_ant=8)
+    Traceback (most recent call last):
+    ...
+    dmeda_ctrl.errors.ConfigError: unknown option 'n_ant' in mmas options; did you mean 'n_ants'? ...
     """
     return planner_class(name)(options, termination, **overrides)
 
@@ -413,7 +501,7 @@ def canonical_heuristic(value: str) -> str:
     Returns
     -------
     str
-        The canonical name.
+        A name of :data:`HEURISTICS` (``field`` becomes ``cost-to-go``).
 
     Raises
     ------

@@ -136,6 +136,28 @@ class DEMMACOPlanner(Planner):
 
     Default termination: ``Termination(max_evaluations=400, stagnation=6)`` (400 ant walks,
     or 6 generations without a shorter path).
+
+    See Also
+    --------
+    DEMMACOOptions : its options.
+    dmeda_ctrl.planners.mmas.MMASPlanner : the colony with fixed parameters.
+    dmeda_ctrl.planners.base.planner : builds any planner by name (``"de-mmaco"``).
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.planners import PlanningProblem, grid_map, planner
+    >>> grid = grid_map([[0, 0, 0, 0, 0, 0],
+    ...                  [0, 1, 1, 1, 1, 0],
+    ...                  [0, 0, 0, 0, 1, 0],
+    ...                  [1, 1, 1, 0, 1, 0],
+    ...                  [0, 0, 0, 0, 0, 0]])
+    >>> problem = PlanningProblem(grid, (0, 2), (0, 4))
+    >>> from dmeda_ctrl.planners.demmaco import DEMMACOPlanner
+    >>> result = DEMMACOPlanner(population=4, n_ants=4).solve(problem, seed=0)
+    >>> result.found, result.length
+    (True, 8.0)
+    >>> sorted(result.info["best_parameters"])     # the best vector θ of the population
+    ['alpha', 'beta', 'q0', 'rho']
     """
 
     name = "de-mmaco"

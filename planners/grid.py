@@ -43,7 +43,8 @@ def directions(ndim: int) -> np.ndarray:
     Returns
     -------
     np.ndarray
-        ``(K, ndim)`` unit steps.
+        ``(K, ndim)`` ``int64`` steps with entries in {-1, 0, 1}: the 8 (2-D) or 26 (3-D)
+        neighbours, in the column order of :attr:`GridMap.neighbours`.
     """
     if ndim not in (2, 3):
         raise MapError(f"grids must be 2-D or 3-D, got {ndim} dimensions")
@@ -68,7 +69,18 @@ def octile_distance(a: Sequence[int], b: Sequence[int]) -> float:
     Returns
     -------
     float
-        The distance.
+        The length of a shortest path on an empty map: a lower bound on every path (the
+        heuristic of A*).
+
+    See Also
+    --------
+    dmeda_ctrl.planners.astar.astar_search : the shortest path around obstacles.
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.planners import octile_distance
+    >>> octile_distance((0, 0), (4, 2))   # 2 diagonal + 2 straight moves: 2√2 + 2
+    4.828...
     """
     d = sorted((abs(int(p) - int(q)) for p, q in zip(a, b)), reverse=True)
     if len(d) == 2:
@@ -106,7 +118,9 @@ def _neighbour_table(blocked: np.ndarray, dirs: np.ndarray) -> np.ndarray:
 class GridMap:
     """An occupancy grid with its neighbour table.
 
-    Build it with :func:`grid_map`.
+    Build it with :func:`grid_map`.  Cells are named by coordinates ``(x, y[, z])``
+    (``x`` the column of ``blocked``) or by their linear index into ``blocked``, which the
+    compiled planners use.
 
     Attributes
     ----------
@@ -121,6 +135,23 @@ class GridMap:
         ``(K,)`` Euclidean length of each direction.
     dirs : numpy.ndarray of int
         ``(K, ndim)`` direction vectors in coordinate order (x, y[, z]).
+
+    See Also
+    --------
+    grid_map : builds one from an array, with inflation.
+    dmeda_ctrl.planners.mapio.load_map : reads one from a file.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dmeda_ctrl.planners import grid_map
+    >>> grid = grid_map(np.zeros((3, 4)))          # 3 rows (y), 4 columns (x)
+    >>> grid.size, grid.n_dirs
+    ((4, 3), 8)
+    >>> grid.index((3, 2)), grid.cell(11)
+    (11, (3, 2))
+    >>> grid.path_length([(0, 0), (1, 1), (2, 1)])  # one diagonal, one straight move
+    2.414...
     """
 
     blocked: np.ndarray
@@ -179,7 +210,7 @@ class GridMap:
         Returns
         -------
         float
-            Blocked cells / all cells.
+            Blocked cells / all cells, in [0, 1].
         """
         return float(self.blocked.mean())
 
@@ -194,7 +225,7 @@ class GridMap:
         Returns
         -------
         int
-            The linear index.
+            Row-major index into ``blocked`` (``x + W·y`` in 2-D, ``x + W·(y + H·z)`` in 3-D).
         """
         return int(np.ravel_multi_index(tuple(int(c) for c in cell[::-1]), self.shape))
 
@@ -224,7 +255,7 @@ class GridMap:
         Returns
         -------
         list[tuple[int, ...]]
-            Coordinates, one tuple per index.
+            Coordinates, one tuple per index (empty for no index).
         """
         idx = np.asarray(indices, dtype=np.int64)
         if idx.size == 0:
@@ -243,7 +274,7 @@ class GridMap:
         Returns
         -------
         np.ndarray
-            Linear indices.
+            ``int64`` linear indices in the order of *cells* (no checks).
         """
         if len(cells) == 0:
             return np.zeros(0, dtype=np.int64)
@@ -263,7 +294,7 @@ class GridMap:
         Returns
         -------
         bool
-            True inside the map.
+            False also for a cell of the wrong dimension.
         """
         return len(cell) == self.ndim and all(0 <= int(c) < n for c, n in zip(cell, self.size))
 
@@ -296,6 +327,11 @@ class GridMap:
         -------
         tuple[int, ...]
             The cell as a tuple of ints.
+
+        Raises
+        ------
+        MapError
+            Naming *what* and the cell.
         """
         try:
             out = tuple(int(c) for c in cell)
@@ -347,7 +383,7 @@ class GridMap:
         Returns
         -------
         float
-            Total length.
+            Euclidean length, in cells (0 for a single cell).
         """
         total = 0.0
         for a, b in zip(path[:-1], path[1:]):
@@ -368,7 +404,7 @@ class GridMap:
         Returns
         -------
         bool
-            Whether the path is legal.
+            False also for an empty path or a blocked first cell.
         """
         if len(path) == 0 or not self.is_free(path[0]):
             return False
@@ -387,7 +423,7 @@ class GridMap:
         Returns
         -------
         GridMap
-            The new map.
+            A new map; this one is unchanged.
         """
         arr = np.array(self.blocked, copy=True)
         if isinstance(extra, np.ndarray) and extra.dtype == bool and extra.shape == arr.shape:
@@ -413,7 +449,7 @@ class GridMap:
         Returns
         -------
         GridMap
-            The inflated map.
+            A new map named ``"<name> (inflated r=<radius>)"`` (a copy when nothing grows).
         """
         from scipy import ndimage
 
@@ -433,7 +469,8 @@ class GridMap:
         Returns
         -------
         scipy.sparse.csr_matrix
-            Sparse matrix of step costs.
+            Entry ``(i, j)`` is the length of the allowed move i -> j (for
+            :mod:`scipy.sparse.csgraph`).
         """
         from scipy import sparse
 
@@ -470,13 +507,41 @@ def grid_map(
     Returns
     -------
     GridMap
-        The map.
+        The map, its obstacles grown by *inflate* when given (see :meth:`GridMap.inflate`).
 
     Raises
     ------
     MapError
         The array is empty, not numeric or not finite, or *inflate* / *cell_size* is out of
         its range (checked whether or not the map is inflated).
+
+    See Also
+    --------
+    GridMap : the map and its cell geometry.
+    dmeda_ctrl.planners.mapio.load_map : reads a map from a file.
+    dmeda_ctrl.planners.base.PlanningProblem : a start/goal query on a map.
+
+    Examples
+    --------
+    Rows are y, columns x; nonzero is an obstacle:
+
+    >>> import numpy as np
+    >>> from dmeda_ctrl.planners import grid_map
+    >>> grid = grid_map([[0, 0, 0, 0],
+    ...                  [0, 1, 1, 0],
+    ...                  [0, 0, 0, 0]], name="wall")
+    >>> grid
+    GridMap('wall', 4x3, 16.7% blocked)
+    >>> grid.is_free((1, 1)), grid.is_free((0, 1))
+    (False, True)
+
+    A robot radius of one cell grows an obstacle into a disc (the cell and its four
+    neighbours, whose centres are 1 away):
+
+    >>> dot = np.zeros((5, 5))
+    >>> dot[2, 2] = 1
+    >>> int(grid_map(dot, inflate=1.0).blocked.sum())
+    5
     """
     arr = np.asarray(blocked)
     if arr.size == 0:

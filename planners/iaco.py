@@ -111,6 +111,28 @@ class IACOPlanner(Planner):
 
     Default termination: ``Termination(max_evaluations=400, stagnation=15)`` (400 ant walks,
     or 15 iterations without a shorter path).
+
+    See Also
+    --------
+    IACOOptions : its options.
+    dmeda_ctrl.planners.mmas.MMASPlanner : the MAX-MIN colony.
+    dmeda_ctrl.planners.base.planner : builds any planner by name (``"iaco"``).
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.planners import PlanningProblem, grid_map, planner
+    >>> grid = grid_map([[0, 0, 0, 0, 0, 0],
+    ...                  [0, 1, 1, 1, 1, 0],
+    ...                  [0, 0, 0, 0, 1, 0],
+    ...                  [1, 1, 1, 0, 1, 0],
+    ...                  [0, 0, 0, 0, 0, 0]])
+    >>> problem = PlanningProblem(grid, (0, 2), (0, 4))
+    >>> from dmeda_ctrl.planners.iaco import IACOPlanner
+    >>> result = IACOPlanner(n_ants=6).solve(problem, seed=0)
+    >>> result.found, result.length
+    (True, 8.0)
+    >>> 0.1 <= result.info["final_rho"] <= 0.5     # ρ stays in [rho_min, rho_max]
+    True
     """
 
     name = "iaco"

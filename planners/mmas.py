@@ -156,6 +156,8 @@ def new_colony(
     Returns
     -------
     Colony
+        Sized for *max_ants* walks, with the local search of *options*; its
+        ``unreachable`` is set when the oracle heuristic finds no path.
     """
     o: Any = options
     bound = max(octile_distance(problem.start, problem.goal), 1.0)
@@ -268,6 +270,28 @@ class MMASPlanner(Planner):
 
     Default termination: ``Termination(max_evaluations=400, stagnation=12)`` (400 ant walks,
     or 12 iterations without a shorter path).
+
+    See Also
+    --------
+    MMASOptions : its options.
+    dmeda_ctrl.planners.demmaco.DEMMACOPlanner : MMAS with parameters tuned by DE.
+    dmeda_ctrl.planners.base.planner : builds any planner by name (``"mmas"``).
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.planners import PlanningProblem, grid_map, planner
+    >>> grid = grid_map([[0, 0, 0, 0, 0, 0],
+    ...                  [0, 1, 1, 1, 1, 0],
+    ...                  [0, 0, 0, 0, 1, 0],
+    ...                  [1, 1, 1, 0, 1, 0],
+    ...                  [0, 0, 0, 0, 0, 0]])
+    >>> problem = PlanningProblem(grid, (0, 2), (0, 4))
+    >>> from dmeda_ctrl.planners.mmas import MMASPlanner
+    >>> result = MMASPlanner(n_ants=6).solve(problem, seed=0)
+    >>> result.found, result.length, planner("astar").solve(problem).length
+    (True, 8.0, 8.0)
+    >>> result.info["walks"] < 400          # stopped by stagnation before the walk budget
+    True
     """
 
     name = "mmas"

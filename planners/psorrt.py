@@ -225,6 +225,28 @@ class PSORRTPlanner(Planner):
 
     Default termination: ``Termination(max_evaluations=36, stagnation=3)`` (36 RRT paths, or
     3 PSO iterations without a shorter path).
+
+    See Also
+    --------
+    PSORRTOptions : its options.
+    rrt_tree : one RRT run.
+    dmeda_ctrl.planners.base.planner : builds any planner by name (``"pso-rrt"``).
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.planners import PlanningProblem, grid_map, planner
+    >>> grid = grid_map([[0, 0, 0, 0, 0, 0],
+    ...                  [0, 1, 1, 1, 1, 0],
+    ...                  [0, 0, 0, 0, 1, 0],
+    ...                  [1, 1, 1, 0, 1, 0],
+    ...                  [0, 0, 0, 0, 0, 0]])
+    >>> problem = PlanningProblem(grid, (0, 2), (0, 4))
+    >>> from dmeda_ctrl.planners.psorrt import PSORRTPlanner
+    >>> result = PSORRTPlanner(particles=4).solve(problem, seed=0)
+    >>> result.found, result.length
+    (True, 8.0)
+    >>> 0.02 <= result.info["goal_bias"] <= 0.5    # the tuned bias, inside goal_bias_range
+    True
     """
 
     name = "pso-rrt"

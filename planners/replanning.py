@@ -72,7 +72,7 @@ class ReplanningResult:
         Returns
         -------
         dict[str, Any]
-            JSON-ready mapping.
+            The fields but ``obstacles``, cells as lists.
         """
         return {
             "success": self.success,
@@ -100,7 +100,7 @@ def step_cells(a: Sequence[int], b: Sequence[int]) -> list[tuple[int, ...]]:
     Returns
     -------
     list[tuple[int, ...]]
-        The cells.
+        *b* first, then the side cells (none for a straight move).
     """
     d = [int(q) - int(p) for p, q in zip(a, b)]
     nz = [i for i, v in enumerate(d) if v]
@@ -228,7 +228,32 @@ def replan_dynamic(
     Returns
     -------
     ReplanningResult
-        Success, re-plans, steps, waits, travelled path and length, planning time.
+        ``success=False`` when the goal was not reached within *max_steps* (not an
+        exception); ``path`` is the way actually travelled, waits included.
+
+    Raises
+    ------
+    ConfigError
+        A negative *n_obstacles*, *stay_probability* outside [0, 1] or a bad planner
+        name or option.
+    MapError
+        *start* or *goal* is not a free cell of *grid*.
+
+    See Also
+    --------
+    dmeda_ctrl.planners.base.Planner.solve : one static plan.
+    dmeda_ctrl.planners.benchmark.replanning_benchmark : success rates over many runs.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dmeda_ctrl.planners import grid_map, replan_dynamic
+    >>> result = replan_dynamic(grid_map(np.zeros((6, 6))), (0, 0), (5, 5), algorithm="astar",
+    ...                         n_obstacles=2, seed=0)
+    >>> result.success, result.path[0], result.path[-1]
+    (True, (0, 0), (5, 5))
+    >>> result.length >= 5 * 2 ** 0.5          # never shorter than the diagonal
+    True
     """
     from .grid import octile_distance
 

@@ -77,6 +77,7 @@ class TrajectoryResult:
         Returns
         -------
         ReferenceTable
+            The samples and ``meta``, as :func:`reference_table` gives them.
         """
         return reference_table(self)
 
@@ -92,6 +93,8 @@ def reference_table(traj: TrajectoryResult) -> ReferenceTable:
     Returns
     -------
     ReferenceTable
+        The eight sample arrays and a copy of ``traj.meta``, named ``meta["name"]``
+        (default ``"planned"``).
     """
     return ReferenceTable(
         traj.t,
@@ -228,7 +231,27 @@ def trajectory_from_path(
     Returns
     -------
     TrajectoryResult
-        Spline, samples, duration and collision check.
+        Samples every *dt* within the speed, acceleration and turn-rate limits;
+        ``collision_free`` says whether the curve (densified on a collision) keeps out of
+        the obstacles of *grid*.
+
+    See Also
+    --------
+    dmeda_ctrl.planners.base.Planner.solve : the cell path.
+    save_reference_json : writes the reference for ``dmeda track``.
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.planners import PlanningProblem, grid_map, planner, trajectory_from_path
+    >>> grid = grid_map([[0, 0, 0, 0],
+    ...                  [0, 1, 1, 0],
+    ...                  [0, 0, 0, 0]])
+    >>> path = planner("astar").solve(PlanningProblem(grid, (0, 0), (3, 2))).path
+    >>> ref = trajectory_from_path(path, cell_size=0.5, v_max=0.5, grid=grid)
+    >>> ref.waypoints                            # the line-of-sight knots, in metres
+    [(0.0, 0.0), (1.5, 0.0), (1.5, 1.0)]
+    >>> ref.collision_free, float(ref.v.max()), float(ref.t[-1]) == ref.duration
+    (True, 0.5, True)
     """
     for name, value in (
         ("cell_size", cell_size),
@@ -338,5 +361,6 @@ def save_reference_json(traj: TrajectoryResult, path: str | os.PathLike[str]) ->
     Returns
     -------
     Path
+        The file written (complete or not at all).
     """
     return reference_table(traj).save(path)

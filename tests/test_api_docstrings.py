@@ -1,14 +1,21 @@
-"""The public API is typed and documented (numpydoc Parameters/Returns sections).
+"""The public API is typed and documented (numpydoc Parameters/Returns sections), and the
+examples in its docstrings run.
 
 Every name in a module's ``__all__`` that is a function or class defined in that module is
 checked: every parameter is annotated and listed under ``Parameters``; a function that
 returns something has a ``Returns`` (or ``Yields``) section; public methods of public classes
 likewise.  Modules still to be converted are listed in :data:`PENDING`; the list only shrinks.
+
+Every library module whose docstrings hold ``>>>`` examples has them run by :mod:`doctest`
+on the imported module (so against the installed package when the suite runs outside the
+checkout), with ``ELLIPSIS`` and ``NORMALIZE_WHITESPACE``.
 """
 
 from __future__ import annotations
 
+import doctest
 import importlib
+import importlib.util
 import inspect
 import pkgutil
 import warnings
@@ -96,3 +103,55 @@ def test_public_api_is_typed_and_documented(module_name):
 
 def test_pending_names_real_modules():
     assert set(MODULES) >= PENDING, sorted(PENDING - set(MODULES))
+
+
+def _with_examples(names: list[str]) -> list[str]:
+    """The modules of *names* whose source holds a ``>>>`` line (read, not imported)."""
+    out = []
+    for name in names:
+        spec = importlib.util.find_spec(name)
+        origin = spec.origin if spec is not None else None
+        if origin and origin.endswith(".py"):
+            with open(origin, encoding="utf-8") as handle:
+                if any(line.lstrip().startswith(">>>") for line in handle):
+                    out.append(name)
+    return out
+
+
+EXAMPLES = _with_examples(MODULES)
+
+
+@pytest.mark.parametrize("module_name", EXAMPLES)
+def test_docstring_examples_run(module_name):
+    module = importlib.import_module(module_name)
+    flags = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
+    failed, attempted = doctest.testmod(module, optionflags=flags, report=True)
+    assert attempted > 0, f"{module_name}: no example was found by doctest"
+    assert failed == 0, f"{module_name}: {failed} of {attempted} examples failed (their output is above)"
+
+
+def test_the_planners_entry_points_have_examples():
+    """The entry points a user starts from carry a runnable example."""
+    from dmeda_ctrl import planners
+    from dmeda_ctrl.planners import astar, demmaco, iaco, mmas, psorrt
+
+    entry_points = [
+        planners.planner,
+        planners.PlanningProblem,
+        planners.Planner.solve,
+        planners.grid_map,
+        planners.GridMap,
+        planners.astar_search,
+        planners.cost_to_go,
+        planners.replan_dynamic,
+        planners.trajectory_from_path,
+        astar.AStarPlanner,
+        mmas.MMASPlanner,
+        demmaco.DEMMACOPlanner,
+        iaco.IACOPlanner,
+        psorrt.PSORRTPlanner,
+    ]
+    finder = doctest.DocTestFinder(recurse=False)
+    missing = [f.__qualname__ for f in entry_points if not any(t.examples for t in finder.find(f))]
+    assert not missing, f"no example in: {', '.join(missing)}"
+    assert {"dmeda_ctrl.planners.base", "dmeda_ctrl.planners.grid"} <= set(EXAMPLES)
