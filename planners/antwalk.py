@@ -419,17 +419,12 @@ class Colony:
         Returns
         -------
         numpy.ndarray of int64
-            The path.
+            Not a view of the walk buffers: later walks leave it unchanged.
         """
         return self.best_path if self.best_path is not None else np.zeros(0, dtype=np.int64)
 
     def record(self) -> None:
-        """Append ``(walks, best length)`` to :attr:`trace` (the convergence curve per walk batch).
-
-        Returns
-        -------
-        None
-        """
+        """Append ``(walks, best length)`` to :attr:`trace` (the convergence curve per walk batch)."""
         self.trace.append((int(self.walks), float(self.best_length)))
 
     def _offer(self, a: int) -> None:
@@ -450,7 +445,8 @@ class Colony:
         Returns
         -------
         tuple
-            ``(path, dirs, length)``.
+            ``(path, dirs, length)``: views of the colony's buffers (overwritten by the next
+            walk) and the raw grid length.
         """
         m = int(self.lens[a])
         return self.paths[a, :m], self.dirs[a, :m], float(self.lengths[a])
@@ -466,7 +462,7 @@ class Colony:
         Returns
         -------
         float
-            The ant's (new) length.
+            The ant's length after the search, never more than before.
         """
         path, _, length = self.ant(a)
         if self.local_search == "window" and self.ls is not None:

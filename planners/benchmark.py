@@ -427,7 +427,7 @@ def grid3d_benchmark(
     Returns
     -------
     dict
-        As :func:`random_grid_benchmark`.
+        The keys of :func:`random_grid_benchmark`, on 3-D maps.
     """
     return random_grid_benchmark(
         (depth, height, width), density, maps, algorithms, seed, options, memory, labels, termination

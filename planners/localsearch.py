@@ -417,7 +417,12 @@ def improve_path(
     Returns
     -------
     numpy.ndarray of int64
-        The improved path.
+        A simple legal path with the same end cells, never longer than *path*.
+
+    See Also
+    --------
+    LocalSearch : the same with buffers kept for many paths.
+    LocalSearchOptions : how the planners set window, radius and passes.
     """
     return LocalSearch(grid, window, radius, max_passes).improve(np.asarray(path, dtype=np.int64))
 

@@ -109,7 +109,20 @@ def parse_text_grid(text: str, where: str = "text grid") -> np.ndarray:
     Returns
     -------
     np.ndarray
-        Boolean obstacle array.
+        ``(H, W)`` booleans, True = blocked, one row per line: input for
+        :func:`~dmeda_ctrl.planners.grid.grid_map`.
+
+    Raises
+    ------
+    MapError
+        An unknown character or a ragged row, with its line number.
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.planners import grid_map
+    >>> from dmeda_ctrl.planners.mapio import parse_text_grid
+    >>> grid_map(parse_text_grid("....\\n.##.\\n....\\n"), name="wall")
+    GridMap('wall', 4x3, 16.7% blocked)
     """
     lines = text.splitlines()
     while lines and not lines[-1].strip():
@@ -131,7 +144,13 @@ def parse_movingai_map(text: str, where: str = "Moving AI map") -> np.ndarray:
     Returns
     -------
     np.ndarray
-        Boolean obstacle array.
+        ``(height, width)`` booleans, True = blocked.
+
+    Raises
+    ------
+    MapError
+        A bad header, a body that disagrees with it or an unknown character, with its
+        line number.
     """
     lines = text.splitlines()
     header: dict[str, str] = {}
@@ -185,7 +204,7 @@ def read_movingai_map(path: str | os.PathLike[str]) -> GridMap:
     Returns
     -------
     GridMap
-        The map.
+        Named after the file.
     """
     p = Path(path)
     return GridMap(parse_movingai_map(_read_text(p), where=str(p)), name=p.name)
@@ -202,7 +221,7 @@ def read_text_grid(path: str | os.PathLike[str]) -> GridMap:
     Returns
     -------
     GridMap
-        The map.
+        Named after the file.
     """
     p = Path(path)
     return GridMap(parse_text_grid(_read_text(p), where=str(p)), name=p.name)
@@ -219,7 +238,7 @@ def read_npy_map(path: str | os.PathLike[str]) -> GridMap:
     Returns
     -------
     GridMap
-        The map.
+        Named after the file.
     """
     p = Path(path)
     buf = io.BytesIO(read_bytes_file(p, "map file", error=MapError))
@@ -259,7 +278,7 @@ def read_image_map(path: str | os.PathLike[str], threshold: int = 128) -> GridMa
     Returns
     -------
     GridMap
-        The map.
+        Named after the file.
     """
     from PIL import Image, UnidentifiedImageError
 
@@ -303,7 +322,40 @@ def load_map(path: str | os.PathLike[str]) -> GridMap:
     Returns
     -------
     GridMap
-        The map.
+        Named after the file.
+
+    Raises
+    ------
+    MapError
+        A missing file, a folder or content the chosen reader refuses (with where).
+
+    See Also
+    --------
+    save_map : writes a map in any of these formats.
+    read_scenario : the problems of a Moving AI scenario file.
+    dmeda_ctrl.planners.grid.grid_map : a map from an array.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from dmeda_ctrl.planners import grid_map, load_map, save_map
+    >>> grid = grid_map([[0, 0, 0, 0],
+    ...                  [0, 1, 1, 0],
+    ...                  [0, 0, 0, 0]])
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     written = save_map(grid, Path(folder) / "wall.map")
+    ...     print(written.read_text(), end="")
+    ...     back = load_map(written)
+    type octile
+    height 3
+    width 4
+    map
+    ....
+    .@@.
+    ....
+    >>> back, bool((back.blocked == grid.blocked).all())
+    (GridMap('wall.map', 4x3, 16.7% blocked), True)
     """
     p = Path(path)
     if not p.exists():
@@ -332,7 +384,8 @@ def format_text_grid(grid: GridMap) -> str:
     Returns
     -------
     str
-        The text.
+        One line per row of ``blocked`` (y down), ending in a newline; what
+        :func:`parse_text_grid` reads back.
     """
     _require_2d(grid, "text grid")
     return "\n".join("".join("#" if b else "." for b in row) for row in grid.blocked) + "\n"
@@ -349,7 +402,8 @@ def format_movingai_map(grid: GridMap) -> str:
     Returns
     -------
     str
-        The text.
+        The ``type octile`` header and one line per row; what :func:`parse_movingai_map`
+        reads back.
     """
     _require_2d(grid, "Moving AI map")
     h, w = grid.shape
@@ -375,7 +429,16 @@ def save_map(grid: GridMap, path: str | os.PathLike[str]) -> Path:
     Returns
     -------
     Path
-        The written path.
+        *path*, written atomically (complete or not at all).
+
+    Raises
+    ------
+    MapError
+        A 3-D map for a 2-D format (text, ``.map``, ``.png``).
+
+    See Also
+    --------
+    load_map : reads it back.
     """
     p = Path(path)
     suffix = p.suffix.lower()
@@ -467,6 +530,7 @@ def read_scenario(
     Returns
     -------
     list of ScenarioProblem
+        In file order, each with its line number (at least one).
 
     Raises
     ------

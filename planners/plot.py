@@ -52,6 +52,8 @@ def plot_paths(
     Returns
     -------
     matplotlib.figure.Figure
+        A figure not attached to pyplot (no global state; save it with
+        :func:`save_figure`).
     """
     from matplotlib.figure import Figure
 
@@ -103,7 +105,7 @@ def save_figure(fig: Figure, path: str | os.PathLike[str]) -> Path:
     Returns
     -------
     Path
-        The written path.
+        *path*, written atomically (complete or not at all).
     """
     p = Path(path)
     with atomic_path(p) as tmp:

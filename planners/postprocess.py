@@ -165,7 +165,7 @@ def remove_loops(path: Sequence[int] | np.ndarray) -> np.ndarray:
     Returns
     -------
     np.ndarray
-        The loop-free path.
+        A new ``int64`` array with the same end cells and no cell twice.
     """
     arr = np.asarray(path, dtype=np.int64)
     last = {int(c): i for i, c in enumerate(arr)}
@@ -216,7 +216,8 @@ def line_of_sight(grid: GridMap, a: Sequence[int], b: Sequence[int]) -> bool:
     Returns
     -------
     bool
-        True when the segment is visible.
+        True when both cells are free and the rasterised segment is a chain of allowed
+        moves (so it cuts no obstacle corner).
     """
     if not (grid.is_free(a) and grid.is_free(b)):
         return False
@@ -300,6 +301,6 @@ def euclidean_length(cells: Sequence[Sequence[float]]) -> float:
     Returns
     -------
     float
-        The length.
+        Sum of the distances between consecutive points (0 for fewer than two).
     """
     return float(sum(math.dist(a, b) for a, b in zip(cells[:-1], cells[1:])))
