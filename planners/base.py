@@ -321,15 +321,13 @@ class Planner:
 
         Examples
         --------
+        >>> import numpy as np
         >>> from dmeda_ctrl.planners import PlanningProblem, grid_map, planner
-        >>> grid = grid_map([[0, 0, 0, 0],
-        ...                  [0, 1, 1, 0],
-        ...                  [0, 0, 0, 0]])
+        >>> problem = PlanningProblem(grid_map(np.zeros((4, 6))), (0, 0), (5, 3))
         >>> mmas = planner("mmas", n_ants=4)
-        >>> first = mmas.solve(PlanningProblem(grid, (0, 0), (3, 2)), seed=3)
-        >>> again = mmas.solve(PlanningProblem(grid, (0, 0), (3, 2)), seed=3)
-        >>> first.found, first.length, first.path == again.path
-        (True, 5.0, True)
+        >>> first, again = mmas.solve(problem, seed=3), mmas.solve(problem, seed=3)
+        >>> first.found, round(first.length, 3), first.path == again.path   # 3√2 + 2
+        (True, 6.243, True)
         >>> walled = grid_map([[0, 1, 0]])
         >>> mmas.solve(PlanningProblem(walled, (0, 0), (2, 0)), seed=0).found
         False

@@ -145,17 +145,18 @@ class DEMMACOPlanner(Planner):
 
     Examples
     --------
-    >>> from dmeda_ctrl.planners import PlanningProblem, grid_map, planner
-    >>> grid = grid_map([[0, 0, 0, 0, 0, 0],
-    ...                  [0, 1, 1, 1, 1, 0],
-    ...                  [0, 0, 0, 0, 1, 0],
-    ...                  [1, 1, 1, 0, 1, 0],
-    ...                  [0, 0, 0, 0, 0, 0]])
-    >>> problem = PlanningProblem(grid, (0, 2), (0, 4))
+    On a random 8 x 8 map with 25 % obstacles whose corners are connected (and the A*
+    length between them):
+
+    >>> import numpy as np
+    >>> from dmeda_ctrl.planners import PlanningProblem
+    >>> from dmeda_ctrl.planners.benchmark import random_connected_grid
     >>> from dmeda_ctrl.planners.demmaco import DEMMACOPlanner
+    >>> grid, optimum = random_connected_grid((8, 8), 0.25, np.random.default_rng(0))
+    >>> problem = PlanningProblem(grid, (0, 0), (7, 7))
     >>> result = DEMMACOPlanner(population=4, n_ants=4).solve(problem, seed=0)
-    >>> result.found, result.length
-    (True, 8.0)
+    >>> result.found, round(optimum, 3), abs(result.length - optimum) < 1e-9
+    (True, 12.243, True)
     >>> sorted(result.info["best_parameters"])     # the best vector θ of the population
     ['alpha', 'beta', 'q0', 'rho']
     """

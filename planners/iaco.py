@@ -120,17 +120,15 @@ class IACOPlanner(Planner):
 
     Examples
     --------
-    >>> from dmeda_ctrl.planners import PlanningProblem, grid_map, planner
-    >>> grid = grid_map([[0, 0, 0, 0, 0, 0],
-    ...                  [0, 1, 1, 1, 1, 0],
-    ...                  [0, 0, 0, 0, 1, 0],
-    ...                  [1, 1, 1, 0, 1, 0],
-    ...                  [0, 0, 0, 0, 0, 0]])
-    >>> problem = PlanningProblem(grid, (0, 2), (0, 4))
+    Around a wall, from its left end to its right end (a map written as text):
+
+    >>> from dmeda_ctrl.planners import PlanningProblem, grid_map
     >>> from dmeda_ctrl.planners.iaco import IACOPlanner
-    >>> result = IACOPlanner(n_ants=6).solve(problem, seed=0)
+    >>> from dmeda_ctrl.planners.mapio import parse_text_grid
+    >>> grid = grid_map(parse_text_grid("......\\n.####.\\n......\\n"))
+    >>> result = IACOPlanner(n_ants=6).solve(PlanningProblem(grid, (0, 1), (5, 1)), seed=0)
     >>> result.found, result.length
-    (True, 8.0)
+    (True, 7.0)
     >>> 0.1 <= result.info["final_rho"] <= 0.5     # ρ stays in [rho_min, rho_max]
     True
     """

@@ -234,17 +234,15 @@ class PSORRTPlanner(Planner):
 
     Examples
     --------
-    >>> from dmeda_ctrl.planners import PlanningProblem, grid_map, planner
-    >>> grid = grid_map([[0, 0, 0, 0, 0, 0],
-    ...                  [0, 1, 1, 1, 1, 0],
-    ...                  [0, 0, 0, 0, 1, 0],
-    ...                  [1, 1, 1, 0, 1, 0],
-    ...                  [0, 0, 0, 0, 0, 0]])
-    >>> problem = PlanningProblem(grid, (0, 2), (0, 4))
+    On an open map the shortcut RRT path is the diagonal:
+
+    >>> import numpy as np
+    >>> from dmeda_ctrl.planners import PlanningProblem, grid_map
     >>> from dmeda_ctrl.planners.psorrt import PSORRTPlanner
+    >>> problem = PlanningProblem(grid_map(np.zeros((6, 6))), (0, 0), (5, 5))
     >>> result = PSORRTPlanner(particles=4).solve(problem, seed=0)
-    >>> result.found, result.length
-    (True, 8.0)
+    >>> result.found, round(result.length, 3)     # 5√2
+    (True, 7.071)
     >>> 0.02 <= result.info["goal_bias"] <= 0.5    # the tuned bias, inside goal_bias_range
     True
     """
