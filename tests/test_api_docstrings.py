@@ -141,6 +141,8 @@ def test_the_planners_entry_points_have_examples():
         planners.Planner.solve,
         planners.grid_map,
         planners.GridMap,
+        planners.octile_distance,
+        planners.load_map,
         planners.astar_search,
         planners.cost_to_go,
         planners.replan_dynamic,
