@@ -146,3 +146,18 @@ def test_a_planners_options_document_the_shared_fields_once(name):
     doc = inspect.cleandoc(options.__doc__).split("Attributes\n----------\n", 1)[1]
     listed = set(re.findall(r"^(\w+) : ", doc, re.M))
     assert listed == own
+
+
+def test_shared_option_defaults_are_the_documented_values():
+    """The defaults the shared classes document (window search, W = 40, r = 6, 2 passes,
+    the best ant; the detour heuristic with ε = 0.5)."""
+    o = HeuristicOptions()
+    got = (o.local_search, o.ls_window, o.ls_radius, o.ls_passes, o.ls_ants, o.heuristic, o.epsilon)
+    assert got == ("window", 40, 6, 2, 1, "detour", 0.5)
+    assert dataclasses.asdict(LocalSearchOptions()) == {
+        "local_search": "window",
+        "ls_window": 40,
+        "ls_radius": 6,
+        "ls_passes": 2,
+        "ls_ants": 1,
+    }
