@@ -112,10 +112,9 @@ class MMASOptions(HeuristicOptions):
 def check_window(options: Any) -> None:
     """Validate (and normalise) the local-search fields (``local_search``, ``ls_*``) of *options*.
 
-    .. deprecated::
-        The options of every planner with a local search inherit
-        :class:`~dmeda_ctrl.planners.localsearch.LocalSearchOptions`, which validates them;
-        this function goes in the next release.
+    Deprecated, with a :class:`DeprecationWarning`, and removed in the release after 0.1.x:
+    the options of every planner with a local search inherit
+    :class:`~dmeda_ctrl.planners.localsearch.LocalSearchOptions`, which validates them.
 
     Parameters
     ----------
