@@ -112,7 +112,7 @@ class MMASOptions(HeuristicOptions):
 def check_window(options: Any) -> None:
     """Validate (and normalise) the local-search fields (``local_search``, ``ls_*``) of *options*.
 
-    Deprecated, with a :class:`DeprecationWarning`, and removed in the release after 0.1.x:
+    Deprecated (it warns with a :class:`DeprecationWarning`) and removed in the next release:
     the options of every planner with a local search inherit
     :class:`~dmeda_ctrl.planners.localsearch.LocalSearchOptions`, which validates them.
 
