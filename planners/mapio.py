@@ -327,7 +327,8 @@ def load_map(path: str | os.PathLike[str]) -> GridMap:
     Raises
     ------
     MapError
-        A missing file, a folder or content the chosen reader refuses (with where).
+        A missing file, a folder or content the chosen reader refuses (the message names
+        the file).
 
     See Also
     --------
