@@ -427,7 +427,7 @@ MODEL_EXPORT = [
         "model export",
         "fmu export --model {h}/exits.py:f --kind plant --out x.fmu",
         2,
-        "goes with --kind model",
+        "exits.py: running the file failed: it called sys.exit(0)",
     ),
 ]
 
