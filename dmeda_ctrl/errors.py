@@ -119,6 +119,8 @@ class BenchmarkError(DmedaError, RuntimeError):
 
 class CodegenError(DmedaError, RuntimeError):
     """Generated controller code could not be built or does not match the design."""
+
+
 class CompilerWarning(RuntimeWarning):
     """Generated C code could not be compiled or loaded; a slower path runs instead.
 
