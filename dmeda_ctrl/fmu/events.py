@@ -26,6 +26,7 @@ relative tolerance ``tolerance``; for stiff FMUs).
 from __future__ import annotations
 
 import math
+import re
 import time
 from typing import Any, Protocol
 
@@ -35,9 +36,28 @@ from dmeda_ctrl.errors import FMUInputError, SimulationError
 from dmeda_ctrl.models.integrators import rk4_numeric
 
 from .adapter import EventInfo, FMUAdapter, FMUStop
-from .simulate import solver_reason
 
-__all__ = ["ContinuousPart", "FMUPart", "MEIntegrator", "SOLVERS", "crossed"]
+__all__ = ["ContinuousPart", "FMUPart", "MEIntegrator", "SOLVERS", "crossed", "solver_reason"]
+
+#: Where SUNDIALS reports a failure inside itself (module and C file of its build).
+_SOLVER_PLACE = re.compile(r" in module \w+, function \S+\.c\b")
+
+
+def solver_reason(exc: BaseException) -> str:
+    """FMPy's error without the solver's internal module and build path.
+
+    Parameters
+    ----------
+    exc : BaseException
+        The error FMPy raised.
+
+    Returns
+    -------
+    str
+        Its text, ``" in module cvHandleFailure, function <path>/cvode.c"`` removed.
+    """
+    return _SOLVER_PLACE.sub("", " ".join(str(exc).split()))
+
 
 #: Master-side ME solvers.
 SOLVERS = ("rk4", "cvode")

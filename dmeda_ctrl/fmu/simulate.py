@@ -15,7 +15,6 @@ import contextlib
 import difflib
 import math
 import os
-import re
 import sys
 import tempfile
 from collections.abc import Iterator, Mapping, Sequence
@@ -27,6 +26,7 @@ from dmeda_ctrl.errors import DivergenceError, FMUError, FMUInputError, Simulati
 from dmeda_ctrl.limits import check_limit
 
 from .adapter import VariableInfo, check_value, describe_variables
+from .events import solver_reason
 from .reader import open_fmu
 from .values import flat_columns
 
@@ -350,25 +350,6 @@ def _run_fmpy(
 
 
 #: "in module cvHandleFailure, function /home/runner/work/FMPy/.../cvode.c" of FMPy's CVode errors.
-_SOLVER_PLACE = re.compile(r" in module \w+, function \S+\.c\b")
-
-
-def solver_reason(exc: BaseException) -> str:
-    """FMPy's error without the solver's internal module and build path.
-
-    Parameters
-    ----------
-    exc : BaseException
-        The error FMPy raised.
-
-    Returns
-    -------
-    str
-        Its text, ``" in module cvHandleFailure, function <path>/cvode.c"`` removed.
-    """
-    return _SOLVER_PLACE.sub("", " ".join(str(exc).split()))
-
-
 @contextlib.contextmanager
 def _native_stderr_to_exception() -> Iterator[None]:
     """Within the block, what native code writes on file descriptor 2 is held back.
