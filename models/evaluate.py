@@ -84,6 +84,24 @@ class BufferedFunction:
         for i, r in enumerate(self.res):
             point(self._buf.set_res, i, r)
 
+    def rebind(self, fun: ca.Function) -> None:
+        """Evaluate *fun* from now on, on the same :attr:`args` and :attr:`res` arrays.
+
+        Parameters
+        ----------
+        fun : casadi.Function
+            A Function with the same input and output sizes.
+        """
+        sizes = [fun.nnz_in(i) for i in range(fun.n_in())], [fun.nnz_out(i) for i in range(fun.n_out())]
+        if sizes != ([a.size for a in self.args], [r.size for r in self.res]):
+            raise ValueError(f"rebind: {fun.name()} has other input/output sizes than {self.function.name()}")
+        buf, evaluate = fun.buffer()
+        for i, a in enumerate(self.args):
+            point(buf.set_arg, i, a)
+        for i, r in enumerate(self.res):
+            point(buf.set_res, i, r)
+        self.function, self._buf, self._eval = fun, buf, evaluate
+
     def __call__(self) -> list[np.ndarray]:
         """Evaluate on the current :attr:`args`; returns :attr:`res`.
 

@@ -201,6 +201,28 @@ class Block:
     def finish_initialization(self) -> None:
         """Leave Initialization Mode (FMUs)."""
 
+    def last_step(self, h: float) -> None:
+        """Called before the last communication step when it is shortened to *h* (stop time).
+
+        Blocks whose step length is built in (native blocks) rebuild it; the others take
+        *h* from ``advance``.
+
+        Parameters
+        ----------
+        h : float
+            Length of the last step [s].
+        """
+
+    @property
+    def variable_step(self) -> bool:
+        """Whether the block can take a communication step shorter than the others.
+
+        Returns
+        -------
+        bool
+        """
+        return True
+
     def records(self) -> list[tuple[str, np.ndarray]]:
         """Arrays recorded at each communication point, by column prefix.
 
@@ -313,6 +335,17 @@ class FMUBlock(Block):
                 "only inputs, parameters and variables with initial exact/approx have start values"
             )
         self.starts[name] = check_value(v, value, what)
+
+    @property
+    def variable_step(self) -> bool:
+        """False for a Co-Simulation FMU without ``canHandleVariableCommunicationStepSize``.
+
+        Returns
+        -------
+        bool
+        """
+        cs = self.handle.model_description.coSimulation
+        return self.interface != "CS" or cs is None or bool(cs.canHandleVariableCommunicationStepSize)
 
     # ---- run time ----------------------------------------------------------------------
     def prepare(

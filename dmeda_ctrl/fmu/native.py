@@ -150,6 +150,17 @@ class NativeBlock(Block):
         self.x, self.u, self.y = fn.args[0], fn.args[1], fn.res[0]
         self.xdot = fn.res[1]  # stage coupling: ẋ; zoh: the state after the RK4 step
 
+    def last_step(self, h: float) -> None:
+        """Take the coming (last) communication steps with the length *h*: rebuild the fused step.
+
+        Parameters
+        ----------
+        h : float
+            The shortened step [s].
+        """
+        if not self.stage:
+            self.stepper.rebind(_fused_step(self.function, h, self.discretization))
+
     def output_array(self, name: str) -> tuple[np.ndarray, slice]:
         """The stepper's output array and the slice of *name*.
 

@@ -92,14 +92,37 @@ class RunPlan:
         Start time and communication step [s].
     n_steps : int
         Communication steps.
+    h_last : float, optional
+        Length of the last step (default *h*); shorter to end at the stop time.
     """
 
-    def __init__(self, system: SystemParts, t0: float, h: float, n_steps: int) -> None:
+    def __init__(
+        self, system: SystemParts, t0: float, h: float, n_steps: int, h_last: float | None = None
+    ) -> None:
         self.system = system
         self.blocks = list(system.blocks.values())
         self.t0, self.h, self.n = t0, h, n_steps
+        self.h_last = h if h_last is None else h_last
         self.grid = t0 + h * np.arange(n_steps + 1)
+        #: index of the shortened last step (-1: every step is *h*)
+        self.short_k = n_steps - 1 if self.h_last != h else -1
+        if self.short_k >= 0:
+            self.grid[-1] = (t0 + self.short_k * h) + self.h_last
         self.options = dict(system.options.__dict__)
+
+    def step_at(self, k: int) -> float:
+        """Length of communication step *k* [s].
+
+        Parameters
+        ----------
+        k : int
+            Step index.
+
+        Returns
+        -------
+        float
+        """
+        return self.h_last if k == self.short_k else self.h
 
     def prepare(self) -> None:
         """Prepare every block, the copies and the feedthrough order (once, before the run)."""

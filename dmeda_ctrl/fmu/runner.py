@@ -31,7 +31,9 @@ __all__ = ["run_system", "build_result"]
 _CHECK_EVERY = 256
 
 
-def run_system(system: SystemParts, t0: float, h: float, n_steps: int) -> SystemResult:
+def run_system(
+    system: SystemParts, t0: float, h: float, n_steps: int, h_last: float | None = None
+) -> SystemResult:
     """Prepare, initialise and run *system* (see :meth:`System.run`).
 
     Parameters
@@ -42,13 +44,15 @@ def run_system(system: SystemParts, t0: float, h: float, n_steps: int) -> System
         Start time and communication step [s].
     n_steps : int
         Communication steps.
+    h_last : float, optional
+        Length of the last step (default *h*): shorter to end at the stop time.
 
     Returns
     -------
     SystemResult
     """
     wall = time.perf_counter()
-    plan = RunPlan(system, t0, h, n_steps)
+    plan = RunPlan(system, t0, h, n_steps, h_last)
     plan.prepare()
     stopped: dict[str, Any] | None = None
     recs: list[tuple[str, np.ndarray, np.ndarray]] = []
@@ -93,6 +97,7 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
     pre = [_pre_advance(plan, b, gs) for b in seq]
     rec_pairs = [(view, arr) for _, view, arr in recs]
     t0, h, n = plan.t0, plan.h, plan.n
+    short_k, hk = plan.short_k, h
     timeout = plan.system.options.timeout
     floats = {key: arr for key, _, arr in recs if arr.dtype.kind == "f"}
     started = time.perf_counter()
@@ -100,6 +105,8 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
     try:
         for k in range(n):
             t = t0 + k * h
+            if k == short_k:
+                hk = _shorten(plan)
             for f in exchange:
                 f(k, t)
             for view, arr in rec_pairs:
@@ -108,14 +115,14 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
             if gs:
                 for i, (p, a) in enumerate(zip(pre, advance)):  # noqa: B007 - i read on FMUStop
                     p(k, t)
-                    a(k, t, h)
+                    a(k, t, hk)
             else:
                 for i, a in enumerate(advance):  # noqa: B007 - i read on FMUStop
-                    a(k, t, h)
+                    a(k, t, hk)
             if not (k + 1) % _CHECK_EVERY:
                 check_finite(plan.grid, floats, k)
                 wall_check(wall, timeout, t + h)
-        t = t0 + n * h
+        t = t0 + n * h if short_k < 0 else float(plan.grid[n])
         for f in exchange:
             f(n, t)
         for view, arr in rec_pairs:
@@ -140,7 +147,7 @@ def _finish_step(
     stop: FMUStop,
 ) -> int:
     """An FMU stopped exactly at t_{k+1}: advance the other blocks, record t_{k+1} if all agree."""
-    t, h = plan.t0 + k * plan.h, plan.h
+    t, h = plan.t0 + k * plan.h, plan.step_at(k)
     if abs(stop.t - (t + h)) > 1e-9 * max(1.0, abs(t + h)):
         return k
     try:
@@ -157,6 +164,13 @@ def _finish_step(
     for view, arr in rec_pairs:
         arr[k + 1] = view
     return k + 1
+
+
+def _shorten(plan: RunPlan) -> float:
+    """Before the shortened last step: tell the blocks its length (native blocks rebuild theirs)."""
+    for b in plan.blocks:
+        b.last_step(plan.h_last)
+    return plan.h_last
 
 
 def _stop(stop: FMUStop) -> dict[str, Any]:
@@ -220,7 +234,7 @@ def _loop_stage(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[
             last = k
             if k == plan.n:
                 break
-            integ.advance(t + plan.h)
+            integ.advance(t + plan.h if k != plan.short_k else float(plan.grid[k + 1]))
             if not (k + 1) % _CHECK_EVERY:
                 check_finite(plan.grid, floats, k)
                 wall_check(wall, o.timeout, t + plan.h)
@@ -286,6 +300,7 @@ def build_result(
     meta = {
         "steps": steps,
         "step": plan.h,
+        "last_step": plan.h_last,
         "t_start": plan.t0,
         "order": opts.order,
         "coupling": opts.coupling,

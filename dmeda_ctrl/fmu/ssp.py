@@ -4,10 +4,24 @@ Reads an SSP System Structure Description — a ``.ssd`` file, or the ``SystemSt
 of an ``.ssp`` archive with its FMUs under ``resources/`` — into a
 :class:`~dmeda_ctrl.fmu.systemspec.SystemSpec`: the FMU components of the top-level system
 (``ssd:Component`` with an FMU ``source``), the connections between their connectors
-(``ssd:Connection``) and parameter values bound inline (``ssd:ParameterBindings`` →
-``ssv:ParameterSet``) or from a referenced ``.ssv`` file. Not read (refused with a message
-where it changes the meaning): nested systems, connections to the system's own connectors,
-parameter mappings, signal dictionaries, units/linear transformations on connections.
+(``ssd:Connection``), the values bound to the components' connectors inline
+(``ssd:ParameterBindings`` → ``ssv:ParameterSet``) or from a referenced ``.ssv`` file, with
+the names of the set translated by a parameter mapping (``ssm:ParameterMapping``, inline or
+a referenced ``.ssm`` file), and the start/stop time of ``ssd:DefaultExperiment``.
+
+As in the standard (and OMSimulator), a bound value is the start value of the variable it
+names: a parameter stays a parameter, and a binding on an input, output or state sets its
+start value — the robot's initial state can be written in ``ParameterBindings``. The values
+go to :attr:`SystemSpec.bindings`; which of the two they are is decided by the variable's
+causality when the FMUs are opened (:func:`dmeda_ctrl.fmu.systemfile.build_system`).
+
+A mapping entry ``source → target`` renames parameter *source* of the set to connector
+*target*, optionally through ``ssc:LinearTransformation`` (``factor·value + offset``, Real
+values); parameters of the set that the mapping does not name keep their names.
+
+Not read (refused with a message where it changes the meaning): nested systems,
+connections to the system's own connectors, bindings of the system itself, other mapping
+transformations, signal dictionaries, units/linear transformations on connections.
 
 Archives are checked like FMUs (member names, size and compression-ratio limits) before
 they are extracted into a ``dmeda_fmu_<pid>_*`` temp folder removed with the system. XML
@@ -16,6 +30,7 @@ with a document type declaration (entity expansion) is refused.
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import tempfile
@@ -95,8 +110,6 @@ def _bindings(comp: ET.Element, base: Path, inst: str, where: str) -> dict[str, 
     out: dict[str, Any] = {}
     holder = _child(comp, "ParameterBindings")
     for binding in _children(holder, "ParameterBinding") if holder is not None else []:
-        if _child(binding, "ParameterMapping") is not None:
-            raise FMUInputError(f"{where}: component {inst}: parameter mappings are not supported")
         prefix = binding.get("prefix", "")
         source = binding.get("source")
         if source:
@@ -106,9 +119,93 @@ def _bindings(comp: ET.Element, base: Path, inst: str, where: str) -> dict[str, 
             if inline is None:
                 continue
             values = _parameter_set(inline, f"{where}: component {inst}")
+        mapping = _child(binding, "ParameterMapping")
+        if mapping is not None:
+            values = _apply_mapping(values, _mapping(mapping, base, f"{where}: component {inst}"))
         for name, value in values.items():
             name = name[len(prefix) :] if prefix and name.startswith(prefix) else name
             out[f"{inst}.{name}"] = value
+    return out
+
+
+#: A mapping entry: source name -> (target name, factor, offset) (factor None: no transformation).
+_Entry = tuple[str, float | None, float]
+
+
+def _mapping(el: ET.Element, base: Path, where: str) -> dict[str, _Entry]:
+    """The entries of an ``ssd:ParameterMapping`` (inline ``ssm:ParameterMapping`` or ``.ssm``)."""
+    source = el.get("source")
+    if source:
+        root = _parse(_resolve(base, source, where))
+        where = f"{where}: {source}"
+        pmap = root if _local(root.tag) == "ParameterMapping" else None
+    else:
+        pmap = _child(el, "ParameterMapping")
+    if pmap is None:
+        raise FMUInputError(f"{where}: parameter mapping without an ssm:ParameterMapping")
+    out: dict[str, _Entry] = {}
+    for entry in _children(pmap, "MappingEntry"):
+        src, dst = entry.get("source"), entry.get("target")
+        if not src or not dst:
+            raise FMUInputError(f"{where}: ssm:MappingEntry needs 'source' and 'target'")
+        factor, offset = None, 0.0
+        for t in entry:
+            kind = _local(t.tag)
+            if kind == "Annotations":
+                continue
+            if kind != "LinearTransformation":
+                raise FMUInputError(f"{where}: mapping of {src}: {kind} is not supported")
+            try:
+                factor, offset = float(t.get("factor", "1")), float(t.get("offset", "0"))
+            except ValueError:
+                raise FMUInputError(f"{where}: mapping of {src}: bad factor/offset") from None
+        if src in out:
+            raise FMUInputError(f"{where}: parameter {src} is mapped twice")
+        out[src] = (dst, factor, offset)
+    return out
+
+
+def _apply_mapping(values: dict[str, Any], mapping: dict[str, _Entry]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for name, value in values.items():
+        target, factor, offset = mapping.get(name, (name, None, 0.0))
+        if factor is not None:
+            if not isinstance(value, float):
+                raise FMUInputError(
+                    f"parameter {name}: a linear transformation applies to Real values, got {value!r}"
+                )
+            value = factor * value + offset
+        if target in out:
+            raise FMUInputError(f"parameter mapping: {target} receives two values (one from {name})")
+        out[target] = value
+    return out
+
+
+def _experiment(root: ET.Element, where: str) -> dict[str, float]:
+    """``ssd:DefaultExperiment`` as ``start_time``/``duration`` defaults."""
+    exp = _child(root, "DefaultExperiment")
+    if exp is None:
+        return {}
+    times = {}
+    for key in ("startTime", "stopTime"):
+        raw = exp.get(key)
+        if raw is None:
+            continue
+        try:
+            times[key] = float(raw)
+        except ValueError:
+            raise FMUInputError(f"{where}: ssd:DefaultExperiment {key} {raw!r} is not a number") from None
+        if not math.isfinite(times[key]):
+            raise FMUInputError(f"{where}: ssd:DefaultExperiment {key} must be finite, got {raw!r}")
+    start = times.get("startTime", 0.0)
+    out = {"start_time": start} if "startTime" in times else {}
+    if "stopTime" in times:
+        if times["stopTime"] <= start:
+            raise FMUInputError(
+                f"{where}: ssd:DefaultExperiment stopTime ({times['stopTime']:g}) must be after "
+                f"startTime ({start:g})"
+            )
+        out["duration"] = times["stopTime"] - start
     return out
 
 
@@ -145,7 +242,13 @@ def read_ssd(path: str | os.PathLike[str], base: Path | None = None) -> SystemSp
     if system is None:
         raise FMUInputError(f"{where}: no ssd:System")
     base = base or path.resolve().parent
-    spec = SystemSpec(source=path)
+    spec = SystemSpec(source=path, simulation=_experiment(root, where))
+    own = _child(system, "ParameterBindings")
+    if own is not None and len(own):
+        raise FMUInputError(
+            f"{where}: ParameterBindings of the system {system.get('name', '')!r} itself are not "
+            "supported; bind the values on the components"
+        )
     elements = _child(system, "Elements")
     for comp in list(elements) if elements is not None else []:
         kind, inst = _local(comp.tag), comp.get("name", "")
@@ -156,7 +259,7 @@ def read_ssd(path: str | os.PathLike[str], base: Path | None = None) -> SystemSp
         if comp.get("type") not in _FMU_TYPES or not comp.get("source"):
             raise FMUInputError(f"{where}: component {inst!r} is not an FMU (type {comp.get('type')!r})")
         spec.fmus[inst] = {"path": _resolve(base, comp.get("source", ""), where), "interface": "auto"}
-        spec.parameters.update(_bindings(comp, base, inst, where))
+        spec.bindings.update(_bindings(comp, base, inst, where))
     connections = _child(system, "Connections")
     for c in _children(connections, "Connection") if connections is not None else []:
         a, b = c.get("startElement"), c.get("endElement")

@@ -64,6 +64,7 @@ __all__ = [
     "ORDERS",
     "COUPLINGS",
     "find_algebraic_loop",
+    "last_step_length",
 ]
 
 ORDERS = ("jacobi", "gauss-seidel")
@@ -327,7 +328,8 @@ class System:
         Parameters
         ----------
         duration : float
-            Simulated time [s] (rounded up to whole steps).
+            Simulated time [s]. When *step* does not divide it, the last step is shortened
+            so that the run ends at ``start_time + duration`` (as FMPy and OMSimulator do).
         step : float
             Communication step [s].
         start_time : float
@@ -336,6 +338,12 @@ class System:
         Returns
         -------
         SystemResult
+
+        Raises
+        ------
+        FMUInputError
+            Bad times, or a shortened last step that a Co-Simulation FMU cannot take
+            (``canHandleVariableCommunicationStepSize="false"``), before anything runs.
         """
         duration = require_positive("duration", duration, error=FMUInputError)
         step = require_positive("step", step, error=FMUInputError)
@@ -343,9 +351,41 @@ class System:
             raise FMUInputError(f"step ({step:g} s) must not exceed the duration ({duration:g} s)")
         n_steps = int(math.ceil(duration / step - 1e-9))
         check_limit("samples", n_steps + 1, f"co-simulating {duration:g} s at a step of {step:g} s")
+        t0 = float(start_time)
+        last = last_step_length(t0, duration, step, n_steps)
+        if last != step:
+            fixed = [b.name for b in self.blocks.values() if not b.variable_step]
+            if fixed:
+                raise FMUInputError(
+                    f"the duration {duration:g} s is not a whole number of steps of {step:g} s and "
+                    f"{', '.join(fixed)} cannot take the shortened last step of {last:.6g} s "
+                    "(canHandleVariableCommunicationStepSize is false); choose a step that divides "
+                    "the duration"
+                )
         if not self._checked:
             self.check()
-        return run_system(self, float(start_time), step, n_steps)
+        return run_system(self, t0, step, n_steps, last)
+
+
+def last_step_length(t0: float, duration: float, step: float, n_steps: int) -> float:
+    """Length of the last of *n_steps* communication steps ending at ``t0 + duration``.
+
+    Parameters
+    ----------
+    t0, duration, step : float
+        Start time, simulated time and communication step [s].
+    n_steps : int
+        ``ceil(duration / step)`` (to rounding).
+
+    Returns
+    -------
+    float
+        *step* when it divides the duration to 1e-9 of a step (the grid is
+        ``t0 + k·step`` as before), else ``t0 + duration - (t0 + (n_steps - 1)·step)``.
+    """
+    t_last = t0 + (n_steps - 1) * step
+    last = (t0 + duration) - t_last
+    return step if last >= step * (1 - 1e-9) else last
 
 
 def _settable(block: Block, what: str, var: str) -> None:

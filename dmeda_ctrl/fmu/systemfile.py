@@ -26,7 +26,9 @@
     solver = "rk4"                # ME FMUs: "rk4" (me_step) or "cvode" (tolerance)
 
 An SSP System Structure Description (``.ssd``, or an ``.ssp`` archive) is read by
-:mod:`.ssp` into the same description. Every key is checked (unknown keys with "did you
+:mod:`.ssp` into the same description: its ``ParameterBindings`` become parameter values
+on parameters and start values on inputs, outputs and states (as the TOML ``[start]``
+table), its ``ssd:DefaultExperiment`` the defaults of ``start_time`` and ``duration``. Every key is checked (unknown keys with "did you
 mean"), paths are resolved relative to the file, and problems are one-line
 :class:`~dmeda_ctrl.errors.FMUInputError`\\ s naming the file.
 """
@@ -184,6 +186,28 @@ def _native_block(inst: str, desc: Mapping[str, Any], config: Any, where: str) -
     return controller_block(build_closed_loop(reference, config), inst)
 
 
+_PARAMETER_CAUSALITIES = ("parameter", "calculatedParameter", "structuralParameter")
+
+
+def _split_bindings(blocks: list[Block], spec: SystemSpec) -> tuple[dict[str, Any], dict[str, Any]]:
+    """SSP bindings: parameter values on parameters, start values on inputs/outputs/states.
+
+    A name that is not a variable of an FMU stays a parameter, so that :meth:`System.check`
+    names it (with "did you mean").
+    """
+    parameters, start = dict(spec.parameters), dict(spec.start)
+    by_name = {b.name: b for b in blocks}
+    for name, value in spec.bindings.items():
+        inst, _, var = name.partition(".")
+        block = by_name.get(inst)
+        port = block.variables.get(var) if isinstance(block, FMUBlock) else None
+        if port is None or port.causality in _PARAMETER_CAUSALITIES:
+            parameters[name] = value
+        else:
+            start[name] = value
+    return parameters, start
+
+
 def build_system(spec: SystemSpec, config: Any = None, **overrides: Any) -> System:
     """Open the FMUs, build the native blocks and return the (unchecked) :class:`System`.
 
@@ -216,7 +240,8 @@ def build_system(spec: SystemSpec, config: Any = None, **overrides: Any) -> Syst
             blocks.append(FMUBlock(inst, desc["path"], interface=desc["interface"]))
         for inst, desc in spec.blocks.items():
             blocks.append(_native_block(inst, desc, config, where))
-        system = System(blocks, spec.connections, spec.parameters, spec.start, options)
+        parameters, start = _split_bindings(blocks, spec)
+        system = System(blocks, spec.connections, parameters, start, options)
     except BaseException:
         for b in blocks:
             b.close()

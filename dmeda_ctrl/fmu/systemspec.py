@@ -29,6 +29,11 @@ class SystemSpec:
         Instance -> native block description (``kind`` and its options).
     connections : list of (str, str)
     parameters, start, simulation : dict
+        ``[parameters]``, ``[start]`` and ``[simulation]`` (SSP: ``start_time`` and
+        ``duration`` from ``ssd:DefaultExperiment``).
+    bindings : dict
+        SSP ``ParameterBindings``: ``"instance.name" -> value``, a parameter value or a
+        start value depending on the variable's causality (decided when the FMUs are open).
     cleanup : list of callables
         Run when the system is closed (temporary extraction of an ``.ssp``).
     """
@@ -40,4 +45,5 @@ class SystemSpec:
     parameters: dict[str, Any] = field(default_factory=dict)
     start: dict[str, Any] = field(default_factory=dict)
     simulation: dict[str, Any] = field(default_factory=dict)
+    bindings: dict[str, Any] = field(default_factory=dict)
     cleanup: list[Callable[[], None]] = field(default_factory=list)
