@@ -147,6 +147,9 @@ def _simulation_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument("--disturbance", choices=("constant", "none", "square"), default="constant")
     p.add_argument("--coupling", choices=("zoh", "stage"), default="zoh")
     p.add_argument("--interface", choices=("auto", "ME", "CS"), default="auto")
+    # None = not given: --system refuses the plant-mode options given to it; the plant mode
+    # applies the defaults (circle, constant, auto) itself
+    p.set_defaults(reference=None, disturbance=None, interface=None)
     p.add_argument(
         "--map",
         action="append",
@@ -300,10 +303,11 @@ def _system(args: argparse.Namespace, config: Any) -> int:
 
     if args.fmu:
         raise FMUInputError("give either a plant FMU or --system FILE, not both")
-    for flag in ("map", "compare"):
+    for flag in ("map", "compare", "reference", "disturbance", "interface"):
         if getattr(args, flag):
             raise FMUInputError(
                 f"--{flag} applies to the plant mode (dmeda fmu cosim FILE.fmu), not to --system"
+                + (" (set the interface per FMU in the system file)" if flag == "interface" else "")
             )
     overrides = {"order": args.order, "solver": args.solver, "me_step": args.me_step}
     overrides.update({"tolerance": args.tolerance, "timeout": args.timeout})
@@ -345,14 +349,14 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
     mapping = _pairs(args.map, "--map")
     duration = 10.0 if args.duration is None else args.duration
     step = 1e-3 if args.step is None else args.step
-    loop = build_closed_loop(args.reference, config, args.disturbance)
+    loop = build_closed_loop(args.reference or "circle", config, args.disturbance or "constant")
     res = cosimulate(
         args.fmu,
         loop,
         duration=duration,
         step=step,
         coupling=args.coupling,
-        interface=args.interface,
+        interface=args.interface or "auto",
         mapping=mapping,
         solver=args.solver or "rk4",
         order=args.order or "jacobi",
