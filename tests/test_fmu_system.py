@@ -361,3 +361,80 @@ def test_ssd_and_ssp(tmp_path):
     outside = _ssd(tmp_path / "resources", "../../ft.fmu")
     with pytest.raises(FMUInputError, match="leaves the SSP folder"):
         load_system(outside)
+
+
+def _rk4_factor(h: float) -> float:
+    """One classical RK4 step of x' = -x multiplies x by this (closed form)."""
+    return 1 - h + h**2 / 2 - h**3 / 6 + h**4 / 24
+
+
+def _decay_blocks() -> list:
+    """a: x' = -x, y = x (no inputs); b: x' = 1 - x, y = x + u (feedthrough), u = 1 from a signal."""
+    x, t = ca.SX.sym("x"), ca.SX.sym("t")
+    u0, u1, p = ca.SX.sym("u", 0), ca.SX.sym("u"), ca.SX.sym("p", 0)
+    fa = ca.Function("decay", [x, u0, t, p], [x, -x])
+    fb = ca.Function("relax", [x, u1, t, p], [x + u1, u1 - x])
+    return [
+        NativeBlock("a", fa, inputs=[], outputs=["y"], states=["x"], x0=[1.0]),
+        NativeBlock("b", fb, inputs=["u"], outputs=["y"], states=["x"], x0=[0.0]),
+        SignalBlock("one", ["value"], lambda t: np.ones((np.size(t), 1))),
+    ]
+
+
+def test_the_last_step_is_shortened_to_end_at_the_duration():
+    """1 s at 0.3 s: steps 0.3, 0.3, 0.3, 0.1 (not 1.2 s); native RK4 = its closed form to 1e-15."""
+    conns = [("one.value", "b.u")]
+    with System(_decay_blocks(), conns) as s:
+        res, whole = s.run(1.0, 0.3), s.run(0.9, 0.3)
+    assert res.time.tolist() == [0.0, 0.3, 0.6, 0.8999999999999999, 1.0] and res.time[-1] == 1.0
+    assert res.meta["step"] == 0.3 and res.meta["last_step"] == pytest.approx(0.1, abs=1e-15)
+    gain = _rk4_factor(0.3) ** 3 * _rk4_factor(res.meta["last_step"])
+    assert res.states["a"][-1, 0] == pytest.approx(gain, abs=1e-15)  # not the fixed-h RK4 step
+    assert res.states["b"][-1, 0] == pytest.approx(1 - gain, abs=1e-15)  # feedthrough block too
+    for name in ("a.y", "b.y"):  # up to 0.9 s: the run whose steps divide its duration, bitwise
+        assert np.array_equal(res.outputs[name][:4], whole.outputs[name])
+
+
+def test_a_cs_fmu_takes_the_shortened_last_step():
+    """Plant CS FMU (internal RK4 at 1 ms) to 1 s at 0.3 s = at 0.1 s to 1e-12, and ends at 1 s."""
+    start = {"plant.v": 0.5, "plant.omega": 0.25, "plant.y": -2.0}
+    runs = []
+    for h in (0.3, 0.1):
+        with System([FMUBlock("plant", cache.plant_fmu(2))], start=start) as s:
+            runs.append(s.run(1.0, h))
+    short, fine = runs
+    assert short.time[-1] == fine.time[-1] == 1.0 and short.time.size == 5
+    for n in _MEAS:
+        assert short.outputs[f"plant.{n}"][-1] == pytest.approx(fine.outputs[f"plant.{n}"][-1], abs=1e-12)
+
+
+def test_stage_coupling_ends_at_the_duration():
+    _, system = _plant_ctrl(3, coupling="stage")
+    with system:
+        res, whole = system.run(0.1, 0.03), system.run(0.09, 0.03)
+    assert res.time[-1] == 0.1 and res.time.size == 5
+    for name, col in whole.outputs.items():
+        assert np.array_equal(res.outputs[name][:4], col), name
+
+
+def _fixed_step_fmu(tmp_path: Path) -> Path:
+    """The plant FMU 2 CS declaring canHandleVariableCommunicationStepSize="false"."""
+    src, dst = cache.plant_fmu(2), tmp_path / "fixed.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            data = zin.read(info.filename)
+            if info.filename == "modelDescription.xml":
+                old = b'canHandleVariableCommunicationStepSize="true"'
+                assert old in data
+                data = data.replace(old, b'canHandleVariableCommunicationStepSize="false"')
+            zout.writestr(info.filename, data)
+    return dst
+
+
+def test_a_fixed_step_cs_fmu_refuses_the_shortened_step_before_running(tmp_path):
+    block = FMUBlock("plant", _fixed_step_fmu(tmp_path))
+    with System([block]) as s:
+        with pytest.raises(FMUInputError, match=r"plant cannot take the shortened last step of 0\.1 s"):
+            s.run(1.0, 0.3)
+        assert not block.adapter.instantiated  # refused before anything ran
+        assert s.run(0.9, 0.3).time[-1] == pytest.approx(0.9)  # steps that divide: runs
