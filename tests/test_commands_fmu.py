@@ -312,3 +312,50 @@ def test_cosim_system_terminate_request_is_a_clean_stop(cli, tmp_path):
     assert out["complete"] is False and out["stopped"]["kind"] == "terminate" and out["t_end"] == 9.0
     data = np.loadtxt(csv, delimiter=",", skiprows=1)
     assert data[-1, 0] == 9.0 and data[-1, 1] == 10 and data[10, 1] == 6  # counter 6 at 5 s
+
+
+def _robot_ssd(tmp_path, experiment: str = "") -> str:
+    """The plant FMU with its initial state and mass bound in SSP ParameterBindings."""
+    (tmp_path / "robot.fmu").write_bytes(cache.plant_fmu(2).read_bytes())
+    values = {"mass": 20.0, "y": -2.0, "v": 0.5, "omega": 0.25}
+    items = "".join(
+        f'<ssv:Parameter name="{k}"><ssv:Real value="{v}"/></ssv:Parameter>' for k, v in values.items()
+    )
+    ssd = tmp_path / "robot.ssd"
+    ssd.write_text(
+        '<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+        'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" name="r">'
+        '<ssd:System name="root"><ssd:Elements>'
+        '<ssd:Component name="plant" type="application/x-fmu-sharedlibrary" source="robot.fmu">'
+        "<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>"
+        f'<ssv:ParameterSet version="1.0" name="p"><ssv:Parameters>{items}</ssv:Parameters></ssv:ParameterSet>'
+        "</ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>"
+        f"</ssd:Component></ssd:Elements></ssd:System>{experiment}</ssd:SystemStructureDescription>"
+    )
+    return str(ssd)
+
+
+def test_cosim_ssd_with_the_initial_state_in_bindings_and_its_default_experiment(cli, tmp_path):
+    """State bindings are start values (exit 0, y(0) = -2); stopTime is the default, --duration wins."""
+    ssd = _robot_ssd(tmp_path, '<ssd:DefaultExperiment startTime="0" stopTime="0.2"/>')
+    csv = tmp_path / "r.csv"
+    proc = cli("fmu", "cosim", "--system", ssd, "--step", "0.05", "--csv", str(csv), "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["t_end"] == 0.2 and out["samples"] == 5
+    header, first = (line.split(",") for line in csv.read_text().splitlines()[:2])
+    assert float(first[header.index("plant.y")]) == -2.0 and float(first[header.index("plant.v")]) == 0.5
+    proc = cli("fmu", "cosim", "--system", ssd, "--step", "0.05", "--duration", "0.1", "--json")
+    assert proc.returncode == 0 and json.loads(proc.stdout)["t_end"] == 0.1
+
+
+def test_cosim_system_ends_at_the_duration_and_refuses_plant_mode_options(cli, tmp_path):
+    ssd = _robot_ssd(tmp_path)
+    proc = cli("fmu", "cosim", "--system", ssd, "--duration", "1", "--step", "0.3", "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["t_end"] == 1.0 and out["samples"] == 5 and out["meta"]["last_step"] == pytest.approx(0.1)
+    for option in (["--interface", "ME"], ["--reference", "line"], ["--disturbance", "none"]):
+        proc = cli("fmu", "cosim", "--system", ssd, "--duration", "0.1", *option)
+        assert proc.returncode == 2 and proc.stdout == "", option
+        assert proc.stderr.count("\n") == 1 and f"{option[0]} applies to the plant mode" in proc.stderr
