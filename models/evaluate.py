@@ -18,6 +18,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from dmeda_ctrl.errors import ModelError
+
 __all__ = ["call_into", "BufferedFunction", "point"]
 
 
@@ -91,10 +93,15 @@ class BufferedFunction:
         ----------
         fun : casadi.Function
             A Function with the same input and output sizes.
+
+        Raises
+        ------
+        ModelError
+            Other sizes.
         """
         sizes = [fun.nnz_in(i) for i in range(fun.n_in())], [fun.nnz_out(i) for i in range(fun.n_out())]
         if sizes != ([a.size for a in self.args], [r.size for r in self.res]):
-            raise ValueError(f"rebind: {fun.name()} has other input/output sizes than {self.function.name()}")
+            raise ModelError(f"rebind: {fun.name()} has other input/output sizes than {self.function.name()}")
         buf, evaluate = fun.buffer()
         for i, a in enumerate(self.args):
             point(buf.set_arg, i, a)

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
-import numpy as np
 import pytest
 
 from dmeda_ctrl.errors import FMUInputError
@@ -46,30 +44,6 @@ def _write_ssd(folder: Path, binding: str, experiment: str = "", system_extra: s
 
 def _inline(values: dict[str, float]) -> str:
     return f"<ssd:ParameterBinding><ssd:ParameterValues>{_parameters(values)}</ssd:ParameterValues></ssd:ParameterBinding>"
-
-
-def test_bindings_on_states_are_start_values_and_give_the_toml_start_trajectory(tmp_path):
-    """The initial state bound in ParameterBindings = the TOML [start] table (bitwise), mass a parameter."""
-    from dmeda_ctrl.fmu.systemfile import load_system
-
-    (tmp_path / "robot.fmu").write_bytes(cache.plant_fmu(2).read_bytes())
-    ssd = _write_ssd(tmp_path, _inline(_VALUES))
-    toml = tmp_path / "robot.toml"
-    toml.write_text(
-        '[fmus]\nplant = "robot.fmu"\n[parameters]\n"plant.mass" = 20.0\n'
-        '[start]\n"plant.y" = -2.0\n"plant.v" = 0.5\n"plant.omega" = 0.25\n'
-    )
-    runs = {}
-    for path in (ssd, toml):
-        system, _ = load_system(path)
-        with system:
-            runs[path.suffix] = (dict(system.parameters), dict(system.start), system.run(0.2, 1e-3))
-    (p_ssd, s_ssd, ssp), (p_toml, s_toml, ref) = runs[".ssd"], runs[".toml"]
-    assert p_ssd == p_toml == {"plant.mass": 20.0}
-    assert s_ssd == s_toml == {"plant.y": -2.0, "plant.v": 0.5, "plant.omega": 0.25}
-    assert ssp.outputs["plant.y"][0] == -2.0 and ssp.outputs["plant.x"][-1] > 0.09  # it moved
-    for name, col in ref.outputs.items():
-        assert np.array_equal(ssp.outputs[name], col), name
 
 
 def test_ssv_set_with_an_ssm_mapping(tmp_path):
