@@ -19,5 +19,6 @@ def test_rebind_evaluates_another_function_on_the_same_arrays():
     assert fn.args[0] is args and fn.res[0] is res
     fn()
     np.testing.assert_array_equal(res, [1.0, 9.0])
+    y = ca.SX.sym("y", 3)
     with pytest.raises(ModelError, match="rebind: wide has other input/output sizes than square"):
-        fn.rebind(ca.Function("wide", [ca.SX.sym("y", 3)], [ca.SX.sym("y", 3)]))
+        fn.rebind(ca.Function("wide", [y], [y]))
