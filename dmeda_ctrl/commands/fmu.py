@@ -328,6 +328,8 @@ def _system(args: argparse.Namespace, config: Any) -> int:
     def text() -> str:
         m = res.meta
         head = f"{args.system}: {m['steps']} steps of h = {m['step']:g} s ({m['order']}, {m['coupling']})"
+        if m.get("last_step", m["step"]) != m["step"]:
+            head += f", the last shortened to {m['last_step']:.6g} s to end at t = {res.time[-1]:g} s"
         sps = m["steps_per_second"]
         lines = [head + (f", {sps:.0f} steps/s" if sps else "")]
         return "\n".join(lines + [f"  {k} = {_show(v)}" for k, v in res.final().items()])
