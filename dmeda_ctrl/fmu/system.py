@@ -30,6 +30,9 @@ in the given order, each from the latest outputs of those before it.
 monolithically with RK4, exchanging values at every RK4 stage: the coupled ODE without
 zero-order hold.
 
+A run ends at its stop time: when the step does not divide the duration, the last step is
+shortened (a Co-Simulation FMU declaring ``canHandleVariableCommunicationStepSize="false"``
+refuses that before anything runs; native blocks rebuild their fixed-step RK4 for it).
 Outputs are recorded at every communication point (CSV columns ``time,<instance>.<output>``).
 A run whose values become non-finite raises :class:`~dmeda_ctrl.errors.DivergenceError`
 (:func:`~dmeda_ctrl.fmu.results.check_finite`); a terminate request or a discarded step of
