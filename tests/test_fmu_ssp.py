@@ -74,8 +74,14 @@ def test_ssv_set_with_an_ssm_mapping(tmp_path):
     twice = inline.replace('source="a" target="mass"', 'source="a" target="v"').replace(
         _parameters({"a": 1.0}), _parameters({"a": 1.0, "v": 3.0})
     )
-    with pytest.raises(FMUInputError, match="parameter mapping: v receives two values"):
+    with pytest.raises(FMUInputError, match="component plant: parameter mapping: v receives two values"):
         read_ssd(_write_ssd(tmp_path, twice))
+    fan_out = inline.replace(
+        "</ssm:ParameterMapping>", '<ssm:MappingEntry source="a" target="v"/></ssm:ParameterMapping>'
+    )
+    assert read_ssd(_write_ssd(tmp_path, fan_out)).bindings == {"plant.mass": 2.5, "plant.v": 1.0}
+    with pytest.raises(FMUInputError, match="factor and offset must be finite numbers, got 'inf'"):
+        read_ssd(_write_ssd(tmp_path, inline.replace('factor="2"', 'factor="inf"')))
 
 
 def test_default_experiment_gives_start_and_duration(tmp_path):

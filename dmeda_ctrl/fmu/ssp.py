@@ -15,9 +15,11 @@ start value — the robot's initial state can be written in ``ParameterBindings`
 go to :attr:`SystemSpec.bindings`; which of the two they are is decided by the variable's
 causality when the FMUs are opened (:func:`dmeda_ctrl.fmu.systemfile.build_system`).
 
-A mapping entry ``source → target`` renames parameter *source* of the set to connector
-*target*, optionally through ``ssc:LinearTransformation`` (``factor·value + offset``, Real
-values); parameters of the set that the mapping does not name keep their names.
+A mapping entry ``source → target`` gives the value of parameter *source* of the set to
+connector *target* (one source may feed several targets, as in OMSimulator), optionally
+through ``ssc:LinearTransformation`` (``factor·value + offset``, Real values); parameters of
+the set that the mapping does not name keep their names, and a connector that would receive
+two values is refused.
 
 Not read (refused with a message where it changes the meaning): nested systems,
 connections to the system's own connectors, bindings of the system itself, other mapping
@@ -121,18 +123,19 @@ def _bindings(comp: ET.Element, base: Path, inst: str, where: str) -> dict[str, 
             values = _parameter_set(inline, f"{where}: component {inst}")
         mapping = _child(binding, "ParameterMapping")
         if mapping is not None:
-            values = _apply_mapping(values, _mapping(mapping, base, f"{where}: component {inst}"))
+            what = f"{where}: component {inst}"
+            values = _apply_mapping(values, _mapping(mapping, base, what), what)
         for name, value in values.items():
             name = name[len(prefix) :] if prefix and name.startswith(prefix) else name
             out[f"{inst}.{name}"] = value
     return out
 
 
-#: A mapping entry: source name -> (target name, factor, offset) (factor None: no transformation).
+#: A mapping entry: (target name, factor, offset) (factor None: no transformation).
 _Entry = tuple[str, float | None, float]
 
 
-def _mapping(el: ET.Element, base: Path, where: str) -> dict[str, _Entry]:
+def _mapping(el: ET.Element, base: Path, where: str) -> dict[str, list[_Entry]]:
     """The entries of an ``ssd:ParameterMapping`` (inline ``ssm:ParameterMapping`` or ``.ssm``)."""
     source = el.get("source")
     if source:
@@ -143,7 +146,7 @@ def _mapping(el: ET.Element, base: Path, where: str) -> dict[str, _Entry]:
         pmap = _child(el, "ParameterMapping")
     if pmap is None:
         raise FMUInputError(f"{where}: parameter mapping without an ssm:ParameterMapping")
-    out: dict[str, _Entry] = {}
+    out: dict[str, list[_Entry]] = {}
     for entry in _children(pmap, "MappingEntry"):
         src, dst = entry.get("source"), entry.get("target")
         if not src or not dst:
@@ -158,26 +161,36 @@ def _mapping(el: ET.Element, base: Path, where: str) -> dict[str, _Entry]:
             try:
                 factor, offset = float(t.get("factor", "1")), float(t.get("offset", "0"))
             except ValueError:
-                raise FMUInputError(f"{where}: mapping of {src}: bad factor/offset") from None
-        if src in out:
-            raise FMUInputError(f"{where}: parameter {src} is mapped twice")
-        out[src] = (dst, factor, offset)
+                factor = offset = math.nan
+            if not (math.isfinite(factor) and math.isfinite(offset)):
+                raise FMUInputError(
+                    f"{where}: mapping of {src}: factor and offset must be finite numbers, "
+                    f"got {t.get('factor')!r} and {t.get('offset')!r}"
+                )
+        out.setdefault(src, []).append((dst, factor, offset))  # one source may feed several targets
     return out
 
 
-def _apply_mapping(values: dict[str, Any], mapping: dict[str, _Entry]) -> dict[str, Any]:
+def _apply_mapping(values: dict[str, Any], mapping: dict[str, list[_Entry]], where: str) -> dict[str, Any]:
+    """Rename (and transform) the values of a set; names the mapping does not list stay."""
     out: dict[str, Any] = {}
+    origin: dict[str, str] = {}
     for name, value in values.items():
-        target, factor, offset = mapping.get(name, (name, None, 0.0))
-        if factor is not None:
-            if not isinstance(value, float):
+        for target, factor, offset in mapping.get(name, [(name, None, 0.0)]):
+            mapped = value
+            if factor is not None:
+                if not isinstance(value, float):
+                    raise FMUInputError(
+                        f"{where}: mapping of {name}: a linear transformation applies to Real values, "
+                        f"got {value!r}"
+                    )
+                mapped = factor * value + offset
+            if target in out:
                 raise FMUInputError(
-                    f"parameter {name}: a linear transformation applies to Real values, got {value!r}"
+                    f"{where}: parameter mapping: {target} receives two values (from {origin[target]} "
+                    f"and {name})"
                 )
-            value = factor * value + offset
-        if target in out:
-            raise FMUInputError(f"parameter mapping: {target} receives two values (one from {name})")
-        out[target] = value
+            out[target], origin[target] = mapped, name
     return out
 
 
