@@ -359,3 +359,24 @@ def test_cosim_system_ends_at_the_duration_and_refuses_plant_mode_options(cli, t
         proc = cli("fmu", "cosim", "--system", ssd, "--duration", "0.1", *option)
         assert proc.returncode == 2 and proc.stdout == "", option
         assert proc.stderr.count("\n") == 1 and f"{option[0]} applies to the plant mode" in proc.stderr
+
+
+def test_cosim_plant_compare_uses_the_points_both_runs_have(cli):
+    """The co-simulation ends at 0.01 s (shortened last step), the native RK4 run at 0.012 s:
+    the difference is taken over 0, 3, 6, 9 ms only — the value of the 9 ms run."""
+    out = {}
+    for duration in ("0.01", "0.009"):
+        proc = cli(
+            "fmu",
+            "cosim",
+            str(cache.plant_fmu(2)),
+            "--duration",
+            duration,
+            "--step",
+            "0.003",
+            "--compare",
+            "--json",
+        )
+        assert proc.returncode == 0, proc.stderr
+        out[duration] = json.loads(proc.stdout)["native_max_position_difference"]
+    assert 0 < out["0.01"] == out["0.009"] < 1e-5

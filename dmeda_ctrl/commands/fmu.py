@@ -369,9 +369,10 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
 
         nat = simulate(loop, res.t[-1] - res.t[0], step, method="rk4")
         n = min(nat.t.size, res.t.size)
-        payload["native_max_position_difference"] = float(
-            np.max(np.hypot(nat.states[:n, 0] - res.states[:n, 0], nat.states[:n, 1] - res.states[:n, 1]))
-        )
+        # the points both runs have: the native fixed-step run does not shorten its last step
+        same = np.abs(nat.t[:n] - res.t[:n]) <= 1e-9 * step
+        d = nat.states[:n][same] - res.states[:n][same]
+        payload["native_max_position_difference"] = float(np.max(np.hypot(d[:, 0], d[:, 1])))
         payload["native_position_error_max"] = nat.metrics.position_error_max
     if args.csv:
         _write_csv(args.csv, dict(res.columns()))
