@@ -7,6 +7,7 @@ import json
 import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 import numpy as np
 import pytest
+from test_fmu_system import _fixed_step_fmu
 
 
 def test_export_validate_simulate_roundtrip(cli, tmp_path):
@@ -355,6 +356,12 @@ def test_cosim_system_ends_at_the_duration_and_refuses_plant_mode_options(cli, t
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert out["t_end"] == 1.0 and out["samples"] == 5 and out["meta"]["last_step"] == pytest.approx(0.1)
+    fixed = tmp_path / "fixed.toml"
+    fixed.write_text(f'[fmus]\nplant = "{_fixed_step_fmu(tmp_path).name}"\n')
+    csv = tmp_path / "fixed.csv"
+    proc = cli("fmu", "cosim", "--system", str(fixed), "--duration", "1", "--step", "0.3", "--csv", str(csv))
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and not csv.exists()
+    assert "plant cannot take the shortened last step of 0.1 s" in proc.stderr
     for option in (["--interface", "ME"], ["--reference", "line"], ["--disturbance", "none"]):
         proc = cli("fmu", "cosim", "--system", ssd, "--duration", "0.1", *option)
         assert proc.returncode == 2 and proc.stdout == "", option
