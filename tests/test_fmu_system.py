@@ -381,10 +381,11 @@ def _decay_blocks() -> list:
     ]
 
 
-def test_the_last_step_is_shortened_to_end_at_the_duration():
+@pytest.mark.parametrize("order", ["jacobi", "gauss-seidel"])
+def test_the_last_step_is_shortened_to_end_at_the_duration(order):
     """1 s at 0.3 s: steps 0.3, 0.3, 0.3, 0.1 (not 1.2 s); native RK4 = its closed form to 1e-15."""
     conns = [("one.value", "b.u")]
-    with System(_decay_blocks(), conns) as s:
+    with System(_decay_blocks(), conns, options=SystemOptions(order=order)) as s:
         res, whole = s.run(1.0, 0.3), s.run(0.9, 0.3)
     assert res.time.tolist() == [0.0, 0.3, 0.6, 0.8999999999999999, 1.0] and res.time[-1] == 1.0
     assert res.meta["step"] == 0.3 and res.meta["last_step"] == pytest.approx(0.1, abs=1e-15)
