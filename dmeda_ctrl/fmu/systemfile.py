@@ -28,8 +28,9 @@
 An SSP System Structure Description (``.ssd``, or an ``.ssp`` archive) is read by
 :mod:`.ssp` into the same description: its ``ParameterBindings`` become parameter values
 on parameters and start values on inputs, outputs and states (as the TOML ``[start]``
-table), its ``ssd:DefaultExperiment`` the defaults of ``start_time`` and ``duration``. Every key is checked (unknown keys with "did you
-mean"), paths are resolved relative to the file, and problems are one-line
+table), its ``ssd:DefaultExperiment`` the defaults of ``start_time`` and ``duration``.
+Every key is checked (unknown keys with "did you mean"), paths are resolved relative to
+the file, and problems are one-line
 :class:`~dmeda_ctrl.errors.FMUInputError`\\ s naming the file.
 """
 
