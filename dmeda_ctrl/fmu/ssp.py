@@ -233,7 +233,7 @@ def _resolve(base: Path, source: str, where: str) -> Path:
 
 
 def read_ssd(path: str | os.PathLike[str], base: Path | None = None) -> SystemSpec:
-    """Read the components, connections and parameter values of a ``.ssd`` file.
+    """Read the components, connections, bound values and default experiment of a ``.ssd`` file.
 
     Parameters
     ----------

@@ -270,7 +270,8 @@ def load_system(
     Returns
     -------
     tuple
-        ``(system, simulation defaults)`` — the ``[simulation]`` table (step, duration, ...).
+        ``(system, simulation defaults)`` — the ``[simulation]`` table (step, duration, ...);
+        for SSP the ``start_time`` and ``duration`` of ``ssd:DefaultExperiment``.
     """
     spec = read_system_file(path)
     return build_system(spec, config, **overrides), dict(spec.simulation)
