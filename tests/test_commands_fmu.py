@@ -7,6 +7,7 @@ import json
 import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 import numpy as np
 import pytest
+from test_fmu_system import _fixed_step_fmu
 
 
 def test_export_validate_simulate_roundtrip(cli, tmp_path):
@@ -393,3 +394,77 @@ def test_export_model_kind_bad_input_one_line_exit_2(cli, tmp_path, argv, messag
     err = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(err) == 1 and message in err[0], proc.stderr
     assert not out.exists() and proc.stdout == ""
+
+
+def _robot_ssd(tmp_path, experiment: str = "") -> str:
+    """The plant FMU with its initial state and mass bound in SSP ParameterBindings."""
+    (tmp_path / "robot.fmu").write_bytes(cache.plant_fmu(2).read_bytes())
+    values = {"mass": 20.0, "y": -2.0, "v": 0.5, "omega": 0.25}
+    items = "".join(
+        f'<ssv:Parameter name="{k}"><ssv:Real value="{v}"/></ssv:Parameter>' for k, v in values.items()
+    )
+    ssd = tmp_path / "robot.ssd"
+    ssd.write_text(
+        '<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+        'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" name="r">'
+        '<ssd:System name="root"><ssd:Elements>'
+        '<ssd:Component name="plant" type="application/x-fmu-sharedlibrary" source="robot.fmu">'
+        "<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>"
+        f'<ssv:ParameterSet version="1.0" name="p"><ssv:Parameters>{items}</ssv:Parameters></ssv:ParameterSet>'
+        "</ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>"
+        f"</ssd:Component></ssd:Elements></ssd:System>{experiment}</ssd:SystemStructureDescription>"
+    )
+    return str(ssd)
+
+
+def test_cosim_ssd_with_the_initial_state_in_bindings_and_its_default_experiment(cli, tmp_path):
+    """State bindings are start values (exit 0, y(0) = -2); stopTime is the default, --duration wins."""
+    ssd = _robot_ssd(tmp_path, '<ssd:DefaultExperiment startTime="0" stopTime="0.2"/>')
+    csv = tmp_path / "r.csv"
+    proc = cli("fmu", "cosim", "--system", ssd, "--step", "0.05", "--csv", str(csv), "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["t_end"] == 0.2 and out["samples"] == 5
+    header, first = (line.split(",") for line in csv.read_text().splitlines()[:2])
+    assert float(first[header.index("plant.y")]) == -2.0 and float(first[header.index("plant.v")]) == 0.5
+    proc = cli("fmu", "cosim", "--system", ssd, "--step", "0.05", "--duration", "0.1", "--json")
+    assert proc.returncode == 0 and json.loads(proc.stdout)["t_end"] == 0.1
+
+
+def test_cosim_system_ends_at_the_duration_and_refuses_plant_mode_options(cli, tmp_path):
+    ssd = _robot_ssd(tmp_path)
+    proc = cli("fmu", "cosim", "--system", ssd, "--duration", "1", "--step", "0.3", "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["t_end"] == 1.0 and out["samples"] == 5 and out["meta"]["last_step"] == pytest.approx(0.1)
+    fixed = tmp_path / "fixed.toml"
+    fixed.write_text(f'[fmus]\nplant = "{_fixed_step_fmu(tmp_path).name}"\n')
+    csv = tmp_path / "fixed.csv"
+    proc = cli("fmu", "cosim", "--system", str(fixed), "--duration", "1", "--step", "0.3", "--csv", str(csv))
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and not csv.exists()
+    assert "plant cannot take the shortened last step of 0.1 s" in proc.stderr
+    for option in (["--interface", "ME"], ["--reference", "line"], ["--disturbance", "none"]):
+        proc = cli("fmu", "cosim", "--system", ssd, "--duration", "0.1", *option)
+        assert proc.returncode == 2 and proc.stdout == "", option
+        assert proc.stderr.count("\n") == 1 and f"{option[0]} applies to the plant mode" in proc.stderr
+
+
+def test_cosim_plant_compare_uses_the_points_both_runs_have(cli):
+    """The co-simulation ends at 0.01 s (shortened last step), the native RK4 run at 0.012 s:
+    the difference is taken over 0, 3, 6, 9 ms only — the value of the 9 ms run."""
+    out = {}
+    for duration in ("0.01", "0.009"):
+        proc = cli(
+            "fmu",
+            "cosim",
+            str(cache.plant_fmu(2)),
+            "--duration",
+            duration,
+            "--step",
+            "0.003",
+            "--compare",
+            "--json",
+        )
+        assert proc.returncode == 0, proc.stderr
+        out[duration] = json.loads(proc.stdout)["native_max_position_difference"]
+    assert 0 < out["0.01"] == out["0.009"] < 1e-5

@@ -156,6 +156,9 @@ def _simulation_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument("--disturbance", choices=("constant", "none", "square"), default="constant")
     p.add_argument("--coupling", choices=("zoh", "stage"), default="zoh")
     p.add_argument("--interface", choices=("auto", "ME", "CS"), default="auto")
+    # None = not given: --system refuses the plant-mode options given to it; the plant mode
+    # applies the defaults (circle, constant, auto) itself
+    p.set_defaults(reference=None, disturbance=None, interface=None)
     p.add_argument(
         "--map",
         action="append",
@@ -354,10 +357,11 @@ def _system(args: argparse.Namespace, config: Any) -> int:
 
     if args.fmu:
         raise FMUInputError("give either a plant FMU or --system FILE, not both")
-    for flag in ("map", "compare"):
+    for flag in ("map", "compare", "reference", "disturbance", "interface"):
         if getattr(args, flag):
             raise FMUInputError(
                 f"--{flag} applies to the plant mode (dmeda fmu cosim FILE.fmu), not to --system"
+                + (" (set the interface per FMU in the system file)" if flag == "interface" else "")
             )
     overrides = {"order": args.order, "solver": args.solver, "me_step": args.me_step}
     overrides.update({"tolerance": args.tolerance, "timeout": args.timeout})
@@ -378,6 +382,8 @@ def _system(args: argparse.Namespace, config: Any) -> int:
     def text() -> str:
         m = res.meta
         head = f"{args.system}: {m['steps']} steps of h = {m['step']:g} s ({m['order']}, {m['coupling']})"
+        if m.get("last_step", m["step"]) != m["step"]:
+            head += f", the last shortened to {m['last_step']:.6g} s to end at t = {res.time[-1]:g} s"
         sps = m["steps_per_second"]
         lines = [head + (f", {sps:.0f} steps/s" if sps else "")]
         return "\n".join(lines + [f"  {k} = {_show(v)}" for k, v in res.final().items()])
@@ -399,14 +405,14 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
     mapping = _pairs(args.map, "--map")
     duration = 10.0 if args.duration is None else args.duration
     step = 1e-3 if args.step is None else args.step
-    loop = build_closed_loop(args.reference, config, args.disturbance)
+    loop = build_closed_loop(args.reference or "circle", config, args.disturbance or "constant")
     res = cosimulate(
         args.fmu,
         loop,
         duration=duration,
         step=step,
         coupling=args.coupling,
-        interface=args.interface,
+        interface=args.interface or "auto",
         mapping=mapping,
         solver=args.solver or "rk4",
         order=args.order or "jacobi",
@@ -417,9 +423,10 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
 
         nat = simulate(loop, res.t[-1] - res.t[0], step, method="rk4")
         n = min(nat.t.size, res.t.size)
-        payload["native_max_position_difference"] = float(
-            np.max(np.hypot(nat.states[:n, 0] - res.states[:n, 0], nat.states[:n, 1] - res.states[:n, 1]))
-        )
+        # the points both runs have: the native fixed-step run does not shorten its last step
+        same = np.abs(nat.t[:n] - res.t[:n]) <= 1e-9 * step
+        d = nat.states[:n][same] - res.states[:n][same]
+        payload["native_max_position_difference"] = float(np.max(np.hypot(d[:, 0], d[:, 1])))
         payload["native_position_error_max"] = nat.metrics.position_error_max
     if args.csv:
         _write_csv(args.csv, dict(res.columns()))
