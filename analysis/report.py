@@ -10,29 +10,18 @@ embedded as base64 PNG (no external files needed), written atomically.
 
 from __future__ import annotations
 
-import base64
 import dataclasses
 import math
 import os
-import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
-import jinja2
 import numpy as np
 from matplotlib.figure import Figure
 
 from dmeda_ctrl.config import RECOMMENDED_ESO_BANDWIDTH, Config, ESOGains, config_to_dict, default_config
 from dmeda_ctrl.errors import AnalysisError
-from dmeda_ctrl.io import (
-    atomic_write_bytes,
-    atomic_write_text,
-    check_output_directory,
-    dumps_json,
-    output_directory,
-)
 
 from . import frequency as fq
 from .error_models import kinematic_error_model, straight_line_kinematic_poles, tracking_error_model
@@ -47,6 +36,10 @@ from .observer import (
     recommend_bandwidth,
 )
 from .observer_sim import noise_response, residual_oscillation, simulated_square_wave_error
+from .report_html import ReportResult, write_html_report
+from .report_html import fmt as _fmt
+from .report_html import pole_text as _pole_text
+from .report_html import small as _small
 from .stability import stability
 
 __all__ = ["ReportData", "ReportResult", "build_report_data", "write_report", "eso_choice"]
@@ -82,75 +75,6 @@ def eso_choice(choice: str | ESOGains, config: Config | None = None) -> ESOGains
     if choice == "config":
         return (config or default_config()).eso
     raise AnalysisError(f"eso must be 'paper', 'recommended' or 'config', got {choice!r}")
-
-
-@dataclass(frozen=True)
-class ReportResult:
-    """What :func:`write_report` wrote.
-
-    Attributes
-    ----------
-    html : Path
-        The report.
-    files : tuple of Path
-        Every file written (HTML, summary JSON, optional PNGs).
-    summary : dict
-        The key numbers (also in ``summary.json``).
-    seconds : float
-        Wall time.
-    """
-
-    html: Path
-    files: tuple[Path, ...]
-    summary: dict[str, Any]
-    seconds: float
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form (for JSON).
-
-        Returns
-        -------
-        dict
-            ``html``, ``files`` (str), ``seconds`` and ``summary``.
-        """
-        return {
-            "html": str(self.html),
-            "files": [str(f) for f in self.files],
-            "seconds": self.seconds,
-            "summary": self.summary,
-        }
-
-
-def _fmt(x: Any, digits: int = 4) -> str:
-    if x is None:
-        return "—"
-    if isinstance(x, (bool, np.bool_)):
-        return "yes" if x else "no"
-    if isinstance(x, complex):
-        return f"{x.real:.{digits}g} {'+' if x.imag >= 0 else '−'} {abs(x.imag):.{digits}g}j"
-    if isinstance(x, (int, float, np.floating, np.integer)):
-        v = float(x)
-        if math.isnan(v):
-            return "—"
-        if math.isinf(v):
-            return "∞"
-        return f"{v:.{digits}g}"
-    return str(x)
-
-
-def _small(x: float, floor: float = 1e-9) -> str:
-    """Format an error that may be below any physical meaning (exact solution ~1e-30)."""
-    return f"< {floor:g}" if abs(float(x)) < floor else _fmt(x, 3)
-
-
-def _pole_text(poles: Any) -> str:
-    out = []
-    poles = np.asarray(poles, dtype=complex)
-    poles = poles[np.lexsort((poles.imag, -poles.real))]
-    for p in poles:
-        p = complex(p)
-        out.append(_fmt(p.real) if abs(p.imag) < 1e-9 else _fmt(p))
-    return ", ".join(out)
 
 
 @dataclass
@@ -699,15 +623,6 @@ def build_report_data(
     return data
 
 
-def _render(context: dict[str, Any]) -> str:
-    env = jinja2.Environment(
-        loader=jinja2.PackageLoader("dmeda_ctrl.analysis", "templates"),
-        autoescape=jinja2.select_autoescape(["html", "j2"]),
-        undefined=jinja2.StrictUndefined,
-    )
-    return env.get_template("report.html.j2").render(**context)
-
-
 def write_report(
     out_dir: str | os.PathLike[str],
     config: Config | None = None,
@@ -750,32 +665,10 @@ def write_report(
     OutputPathError
         *out_dir* may not be written (checked before any work).
     """
-    t0 = time.perf_counter()
-    final = check_output_directory(out_dir, force)
-    with output_directory(out_dir, "dmeda report", force=force) as out:  # fails fast if unwritable
-        config = config or default_config()
+    config = config or default_config()
+
+    def build() -> tuple[dict[str, Any], dict[str, Figure], dict[str, Any]]:
         data = build_report_data(config, eso, quick, simulate_square)
-        dpi = 80 if quick else 110
-        pngs = {name: fq.figure_png(fig, dpi=dpi) for name, fig in data.figures.items()}
-        images = {
-            name: "data:image/png;base64," + base64.b64encode(b).decode("ascii") for name, b in pngs.items()
-        }
-        ctx = dict(
-            data.context,
-            images=images,
-            generated=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
-            quick=quick,
-        )
-        html = _render(ctx)
-        files = [atomic_write_text(out / "report.html", html)]
-        files.append(atomic_write_text(out / "summary.json", dumps_json(data.summary, indent=1)))
-        if png:
-            for name, b in pngs.items():
-                files.append(atomic_write_bytes(out / f"{name}.png", b))
-        if svg:
-            for name, fig in data.figures.items():
-                files.append(atomic_write_bytes(out / f"{name}.svg", fq.figure_svg(fig)))
-    files = [final / f.name for f in files]
-    return ReportResult(
-        html=files[0], files=tuple(files), summary=data.summary, seconds=time.perf_counter() - t0
-    )
+        return data.context, data.figures, data.summary
+
+    return write_html_report(out_dir, build, "report.html.j2", quick=quick, png=png, svg=svg, force=force)

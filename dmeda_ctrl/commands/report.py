@@ -1,13 +1,19 @@
-"""``dmeda report --out DIR``: the self-contained HTML analysis report (:ref:`model-analysis`)."""
+"""``dmeda report --out DIR``: the self-contained HTML analysis report (:ref:`model-analysis`).
+
+``--model robot`` (the default) writes the robot's report (:func:`dmeda_ctrl.analysis.report.write_report`);
+another ``--model`` (:mod:`.model_options`) writes the report of that closed loop
+(:func:`dmeda_ctrl.analysis.loop_report.write_loop_report`). An unstable loop is a result:
+exit status 0, the verdict on the report's first line and in ``summary.json``.
+"""
 
 from __future__ import annotations
 
 import argparse
 
-from ..cli import add_output_folder, emit
-from . import config_from_args
+from ..cli import add_output_folder, emit, finite_float
+from .model_options import RobotOption, add_model_arguments, check_robot_options, model_from_args
 
-HELP = "write the self-contained HTML analysis report (stability, margins, observer gain study)"
+HELP = "write the self-contained HTML analysis report (stability, margins, observer gain study; any --model)"
 
 __all__ = ["HELP", "add_arguments", "run"]
 
@@ -26,10 +32,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--eso",
+        action=RobotOption,
         choices=("paper", "recommended", "config"),
         default="paper",
-        help="observer gains analysed (default: the paper's beta1=160, beta2=110; "
-        "'recommended' = the toolbox default bandwidth, 'config' = the --config file's)",
+        help="robot: observer gains analysed (default: the paper's beta1=160, beta2=110, the gains the "
+        "paper's analysis is about; 'recommended' = the toolbox default bandwidth, 'config' = the --config "
+        "file's, which is what dmeda demo analyses: the gains its run tracked with)",
     )
     parser.add_argument("--quick", action="store_true", help="coarse sweeps and shorter simulations")
     parser.add_argument("--png", action="store_true", help="also write every figure as a PNG file")
@@ -39,25 +47,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="skip the nonlinear closed-loop simulations (linear study only)",
     )
+    parser.add_argument(
+        "--step",
+        type=finite_float,
+        default=0.1,
+        help="a model: height of the reference step of the response section (unit of the set-point; default 0.1)",
+    )
+    parser.add_argument(
+        "--disturbance",
+        type=finite_float,
+        default=None,
+        help="a model: height of the control-input disturbance step (default: the peak control effort of the "
+        "linear step response)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    add_model_arguments(parser)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Write the report and print where it is.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        Parsed arguments.
-
-    Returns
-    -------
-    int
-        Exit status 0.
-    """
+def _robot(args: argparse.Namespace, config: object) -> int:
     from ..analysis.report import write_report
 
-    config = config_from_args(args)
     res = write_report(
         args.out,
         config=config,
@@ -88,6 +97,67 @@ def run(args: argparse.Namespace) -> int:
             f"omega {m['omega']['phase_margin_deg']:.3g} deg; recommended ESO bandwidth "
             f"{s['recommendation']['bandwidth_rad_s']:g} rad/s"
         )
+
+    emit(args, payload, text)
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write the report and print where it is.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments.
+
+    Returns
+    -------
+    int
+        Exit status 0 (also for an unstable loop: the report is the result).
+    """
+    check_robot_options(args)
+    ml = model_from_args(args)
+    if ml.is_robot:
+        return _robot(args, ml.config)
+    from ..analysis.loop_report import write_loop_report
+
+    res = write_loop_report(
+        args.out,
+        ml,
+        quick=args.quick,
+        simulate=not args.no_simulation,
+        step=args.step,
+        disturbance=args.disturbance,
+        png=args.png,
+        svg=args.svg,
+        force=args.force,
+    )
+    s = res.summary
+    rec = s["observer"].get("recommended_bandwidth_rad_s")
+    payload = {
+        "html": str(res.html),
+        "files": [str(f) for f in res.files],
+        "seconds": res.seconds,
+        "model": s["model"],
+        "first_line": s["first_line"],
+        "stable": s["stable"],
+        "verdict": s["verdict"],
+        "reason": s["reason"],
+        "channels": s["channels"],
+        "recommended_observer_bandwidth_rad_s": rec,
+        "responses": {r["name"]: r["status"] for r in s["responses"]},
+    }
+
+    def text() -> str:
+        lines = [s["first_line"], f"wrote {res.html} ({len(res.files)} files, {res.seconds:.1f} s)"]
+        for name, c in s["channels"].items():
+            gm = "inf" if c["gain_margin"] is None else f"{c['gain_margin']:.3g}"
+            lines.append(
+                f"loop cut at {name}: phase margin {c['phase_margin_deg']:.3g} deg, gain margin {gm}"
+            )
+        if rec is not None:
+            lines.append(f"recommended observer bandwidth {rec:.4g} rad/s")
+        return "\n".join(lines)
 
     emit(args, payload, text)
     return 0

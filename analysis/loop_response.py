@@ -1,0 +1,352 @@
+"""Nonlinear step and disturbance responses of any closed loop against the linear prediction.
+
+:func:`loop_responses` runs, from the operating point of a
+:class:`~dmeda_ctrl.models.entry.ModelLoop`,
+
+* a **reference step**: the loop's first input (the set-point ``<output>_ref`` of an ADRC
+  loop) steps by ``step`` at t = 0;
+* a **disturbance step** on each control input: the plant receives ``u_c + d`` (through
+  the loop's ``cut`` Function, so any loop of the protocol works), ``d`` stepping at t = 0;
+
+each twice: the nonlinear loop (fixed-step RK4, :func:`dmeda_ctrl.models.integrators.rk4_step`)
+and the linearisation at the operating point (exact: the matrix exponential of the
+augmented system with the step held). The outputs are the loop's ``outputs``.
+
+A run is **diverged** when its state becomes non-finite or its deviation from the
+operating point exceeds :data:`DIVERGENCE_FACTOR` times the linear prediction's largest
+deviation (plus one); an unstable linearised loop is not simulated at all (its prediction
+grows without bound): both are reported with ``status="diverged"`` and no series, so that
+nothing is plotted from them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+
+from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.limits import check_limit
+from dmeda_ctrl.models.entry import ModelLoop
+from dmeda_ctrl.models.integrators import rk4_step
+
+from .linearisation import LinearisationResult, linearise_function
+
+__all__ = ["ResponseComparison", "loop_responses", "response_grid", "DIVERGENCE_FACTOR"]
+
+#: A run whose deviation from the operating point exceeds this many times the linear
+#: prediction's (plus one) has left every region the linearisation describes: diverged.
+DIVERGENCE_FACTOR = 1e3
+
+
+@dataclass(frozen=True)
+class ResponseComparison:
+    """One response, nonlinear and linear.
+
+    Attributes
+    ----------
+    name : str
+        ``"step"`` or ``"disturbance <input>"``.
+    title : str
+        What was applied (amplitude and unit).
+    amplitude : float
+        Height of the step.
+    status : str
+        ``"ok"`` or ``"diverged"``.
+    reason : str
+        Why diverged (empty when ok).
+    t : ndarray
+        Times [s] (empty when diverged).
+    output_names : tuple of str
+        The loop's outputs.
+    nonlinear, linear : ndarray (N, n_y)
+        The outputs (empty when diverged).
+    max_difference : dict of str to float
+        Per output, max |nonlinear − linear| over the run.
+    peak_deviation : dict of str to float
+        Per output, max |linear − operating value| (the scale of the difference).
+    """
+
+    name: str
+    title: str
+    amplitude: float
+    status: str
+    reason: str = ""
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    output_names: tuple[str, ...] = ()
+    nonlinear: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    linear: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    max_difference: dict[str, float] = field(default_factory=dict)
+    peak_deviation: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def diverged(self) -> bool:
+        """True when the run is not to be shown."""
+        return self.status == "diverged"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Summary numbers (no series).
+
+        Returns
+        -------
+        dict
+        """
+        return {
+            "name": self.name,
+            "title": self.title,
+            "amplitude": self.amplitude,
+            "status": self.status,
+            "reason": self.reason,
+            "duration_s": float(self.t[-1]) if self.t.size else None,
+            "samples": int(self.t.size),
+            "max_difference": self.max_difference,
+            "peak_deviation": self.peak_deviation,
+        }
+
+
+def response_grid(poles: np.ndarray, quick: bool) -> tuple[float, float]:
+    """Duration and step of the responses from the closed-loop poles.
+
+    The run lasts 8 slowest time constants (poles on the axis ignored; 10 s without any),
+    the step is 0.1/max|λ| (RK4 well inside its stability region), both capped so that the
+    run has at most 4 000 (quick) or 20 000 samples.
+
+    Parameters
+    ----------
+    poles : ndarray
+        Closed-loop poles.
+    quick : bool
+        Fewer samples.
+
+    Returns
+    -------
+    (float, float)
+        ``(duration, dt)`` [s].
+    """
+    p = np.asarray(poles, dtype=complex)
+    scale = max(1e-9, float(np.abs(p).max(initial=0.0)))
+    decaying = -p.real[p.real < -1e-6 * scale]
+    duration = 8.0 / float(decaying.min()) if decaying.size else 10.0
+    dt = 0.1 / scale
+    n_max = 4000 if quick else 20000
+    if duration / dt > n_max:
+        duration = n_max * dt
+    return float(duration), float(dt)
+
+
+def _linear_run(A: np.ndarray, b: np.ndarray, dt: float, steps: int) -> np.ndarray:
+    """δx(k dt) of ``δẋ = A δx + b`` from 0 (exact for the held step)."""
+    n = A.shape[0]
+    aug = np.zeros((n + 1, n + 1))
+    aug[:n, :n], aug[:n, n] = A, b
+    phi = scipy.linalg.expm(aug * dt)
+    out = np.zeros((steps + 1, n))
+    x = np.zeros(n + 1)
+    x[n] = 1.0
+    for k in range(1, steps + 1):
+        x = phi @ x
+        out[k] = x[:n]
+    return out
+
+
+def _disturbed(loop: Any) -> ca.Function:
+    """``disturbed(x, u, d, p) -> xdot``: the loop with ``d`` added to the plant's control input(s).
+
+    An ADRC loop (``plant``, ``control``, ``eso``) gets ``d`` on the plant only: the ESO
+    sees the controller's ``u_c`` and must estimate ``d`` (a load disturbance). Any other
+    loop gets it through ``cut``: ``cut(x, u_c + d, u, p)``.
+    """
+    x, u, p = loop.states.sym(), loop.inputs.sym(), loop.parameters.sym()
+    n = loop.cut.numel_in(1)
+    d = ca.SX.sym("d", n)
+    if all(hasattr(loop, a) for a in ("plant", "control", "eso", "control_input")) and n == 1:
+        plant = loop.states.group("plant")
+        xp, z = loop.states.part(x, "plant"), loop.states.part(x, "eso")
+        applied = loop.control(x, u, p)
+        u_c = loop.outputs(x, u, p)[1]
+        e = ca.DM.zeros(applied.numel())
+        e[_control_entry(loop)] = 1.0
+        xdot = ca.vertcat(
+            loop.plant(xp, applied + e * d, p), loop.eso.function(z, xp[plant.index(loop.output)], u_c)
+        )
+    else:
+        up = ca.SX.sym("u_p", n)
+        u_c = loop.cut(x, up, u, p)[1]
+        if ca.depends_on(u_c, up):
+            raise AnalysisError("the controller output depends directly on the cut input; cannot cut there")
+        u_c = ca.substitute(u_c, up, ca.SX.zeros(n))
+        xdot = loop.cut(x, u_c + d, u, p)[0]
+    return ca.Function("disturbed", [x, u, d, p], [xdot], ["x", "u", "d", "p"], ["xdot"])
+
+
+def _control_entry(loop: Any) -> int:
+    """Index of the controlled entry in ``loop.control``'s plant-input vector."""
+    x, u, p = loop.states.sym(), loop.inputs.sym(), loop.parameters.sym()
+    applied = loop.control(x, u, p)
+    z = loop.states.part(x, "eso")
+    hits = [i for i in range(applied.numel()) if ca.depends_on(applied[i], z)]
+    if len(hits) != 1:
+        raise AnalysisError("cannot find the controlled plant input of the ADRC loop")
+    return hits[0]
+
+
+def _rate(disturbed: ca.Function) -> ca.Function:
+    """``rate(x, t, u, d, p)`` for the RK4 step."""
+    x, t = ca.SX.sym("x", disturbed.numel_in(0)), ca.SX.sym("t")
+    u, d, p = (ca.SX.sym(n, disturbed.numel_in(n)) for n in ("u", "d", "p"))
+    return ca.Function("rate", [x, t, u, d, p], [disturbed(x, u, d, p)], ["x", "t", "u", "d", "p"], ["xdot"])
+
+
+def _nonlinear_run(
+    ml: ModelLoop, rate: ca.Function, u: np.ndarray, d: np.ndarray, dt: float, steps: int
+) -> tuple[np.ndarray, str]:
+    """States of the nonlinear run, or an empty array and why it is not finite."""
+    run = rk4_step(rate, dt).mapaccum("response", steps)
+    traj = np.asarray(run(ml.x0, 0.0, u, d, ml.p0), dtype=float)
+    states = np.vstack([ml.x0, traj.T])
+    bad = ~np.all(np.isfinite(states), axis=1)
+    if bad.any():
+        return np.zeros((0, 0)), f"non-finite state at t = {np.flatnonzero(bad)[0] * dt:.4g} s"
+    return states, ""
+
+
+def _compare(
+    ml: ModelLoop,
+    lin: LinearisationResult,
+    name: str,
+    title: str,
+    amplitude: float,
+    runs: tuple[np.ndarray, np.ndarray, np.ndarray],
+    grid: tuple[float, int],
+) -> ResponseComparison:
+    """Nonlinear against linear outputs of one run (*runs*: δu, nonlinear states, linear δx)."""
+    du, states, dx_lin = runs
+    dt, steps = grid
+    names = tuple(lin.output_names)
+    u = ml.u0 + du
+    y0 = np.asarray(ml.loop.outputs(ml.x0, ml.u0, ml.p0), dtype=float).ravel()
+    lin_y = y0 + dx_lin @ np.asarray(lin.C).T + np.asarray(lin.D) @ du
+    scale = 1.0 + float(np.abs(dx_lin).max(initial=0.0))
+    dev = np.abs(states - ml.x0).max(axis=1) if states.size else np.zeros(0)
+    far = np.flatnonzero(dev > DIVERGENCE_FACTOR * scale)
+    if far.size:
+        return ResponseComparison(
+            name, title, amplitude, "diverged",
+            f"left the operating point by {dev[far[0]]:.3g} (> {DIVERGENCE_FACTOR:g} x the linear prediction) "
+            f"at t = {far[0] * dt:.4g} s",
+        )  # fmt: skip
+    nl_y = np.asarray(ml.loop.outputs.map(states.shape[0])(states.T, u, ml.p0), dtype=float).T
+    diff = np.abs(nl_y - lin_y).max(axis=0)
+    peak = np.abs(lin_y - y0).max(axis=0)
+    return ResponseComparison(
+        name=name,
+        title=title,
+        amplitude=amplitude,
+        status="ok",
+        t=np.arange(steps + 1) * dt,
+        output_names=names,
+        nonlinear=nl_y,
+        linear=lin_y,
+        max_difference=dict(zip(names, map(float, diff))),
+        peak_deviation=dict(zip(names, map(float, peak))),
+    )
+
+
+def _disturbance_matrix(ml: ModelLoop, disturbed: ca.Function) -> np.ndarray:
+    """∂ẋ/∂d at the operating point (the linear prediction's disturbance input)."""
+    n = disturbed.numel_in(2)
+    point = {"x": ml.x0, "u": ml.u0, "d": np.zeros(n), "p": ml.p0}
+    return np.asarray(linearise_function(disturbed, point, states="x", inputs=("d",)).B, dtype=float)
+
+
+def loop_responses(
+    ml: ModelLoop,
+    lin: LinearisationResult,
+    verdict: str,
+    *,
+    step: float = 0.1,
+    disturbance: float | None = None,
+    quick: bool = False,
+    reason: str = "",
+) -> tuple[ResponseComparison, ...]:
+    """The reference step and the control-input disturbance steps, nonlinear vs linear.
+
+    Parameters
+    ----------
+    ml : ModelLoop
+        The loop at its operating point (not the robot).
+    lin : LinearisationResult
+        Its linearisation (:func:`~.model_loop.loop_linearisation`).
+    verdict : str
+        Its stability verdict: an ``"unstable"`` loop is not simulated.
+    step : float
+        Height of the reference step (unit of the loop's first input).
+    disturbance : float, optional
+        Height of the disturbance steps (unit of the control input); default: the largest
+        control-input deviation of the linear step response (the effort the step needs), or
+        ``step`` without such an output.
+    quick : bool
+        At most 4 000 samples per run (else 20 000).
+    reason : str
+        The verdict's reason (quoted when not simulated).
+
+    Returns
+    -------
+    tuple of ResponseComparison
+        The step first, then one disturbance per control input.
+    """
+    if ml.loop is None:
+        raise AnalysisError("the robot's responses are dmeda track's")
+    for label, v in (("step", step), ("disturbance", disturbance)):
+        if v is not None and not (math.isfinite(v) and v != 0.0):
+            raise AnalysisError(f"the {label} amplitude must be finite and nonzero, got {v!r}")
+    loop = ml.loop
+    inputs = list(ml.control_inputs)
+    ref = loop.inputs.signals[0]
+    items = [("step", f"step of {ref.name} by {step:g} {ref.unit}".rstrip(), float(step), None)]
+    items += [(f"disturbance {n}", n, None, i) for i, n in enumerate(inputs)]
+    if verdict == "unstable":
+        why = f"not simulated: the linearised loop is unstable ({reason or 'a pole in the right half plane'})"
+        return tuple(
+            ResponseComparison(n, t, a if a is not None else math.nan, "diverged", why)
+            for n, t, a, _ in items
+        )
+    duration, dt = response_grid(np.linalg.eigvals(np.asarray(lin.A)), quick)
+    steps = max(1, int(round(duration / dt)))
+    check_limit("samples", (steps + 1) * loop.states.size, f"the responses of {ml.name} ({steps} steps)")
+    disturbed = _disturbed(loop)
+    rate = _rate(disturbed)
+    A, B = np.asarray(lin.A, dtype=float), np.asarray(lin.B, dtype=float)
+    Bd = _disturbance_matrix(ml, disturbed)
+    nd = Bd.shape[1]
+    out = []
+    du = np.zeros(loop.inputs.size)
+    du[0] = step
+    dx = _linear_run(A, B @ du, dt, steps)
+    states, bad = _nonlinear_run(ml, rate, ml.u0 + du, np.zeros(nd), dt, steps)
+    first = items[0]
+    out.append(
+        ResponseComparison(first[0], first[1], first[2], "diverged", bad)
+        if bad
+        else _compare(ml, lin, first[0], first[1], first[2], (du, states, dx), (dt, steps))
+    )
+    if disturbance is None:
+        effort = max((out[0].peak_deviation.get(n, 0.0) for n in inputs), default=0.0)
+        disturbance = effort if effort > 0 and math.isfinite(effort) else float(step)
+    for name, channel, _, i in items[1:]:
+        d = np.zeros(nd)
+        d[i] = disturbance
+        title = f"disturbance step of {disturbance:.4g} on {channel}"
+        dx = _linear_run(A, Bd @ d, dt, steps)
+        states, bad = _nonlinear_run(ml, rate, ml.u0, d, dt, steps)
+        zero = np.zeros(loop.inputs.size)
+        out.append(
+            ResponseComparison(name, title, float(disturbance), "diverged", bad)
+            if bad
+            else _compare(ml, lin, name, title, float(disturbance), (zero, states, dx), (dt, steps))
+        )
+    return tuple(out)
