@@ -230,15 +230,18 @@ def observer_study_unavailable(ml: ModelLoop) -> str:
 
 
 def _step_spec(window: float, bandwidth: float) -> SquareWaveSpec:
-    """One unit edge at t = 0 and nothing after it: the disturbance-step test."""
-    length = window + 40.0 / bandwidth
+    """One unit edge at t = 0 and nothing after it: the disturbance-step test.
+
+    The sample step divides the window, so the first sample counted is at T_w itself.
+    """
+    length = window + 10.0 / bandwidth
     return SquareWaveSpec(
         amplitude=1.0,
         period=2.0 * length,
         duration=length,
-        edge_window=window,
+        edge_window=window * (1.0 - 1e-9),
         symmetric=False,
-        dt=length / 4000,
+        dt=window / 400.0,
     )
 
 
