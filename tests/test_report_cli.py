@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 import json
+import re
+from pathlib import Path
+
+import pytest
+
+from dmeda_ctrl.cli import main
 
 
 def test_report_cli_writes_html_and_pngs(cli, tmp_path):
@@ -36,3 +42,64 @@ def test_report_cli_bad_config(cli, tmp_path):
     proc = cli("report", "--out", str(tmp_path / "x"), "--config", str(cfg))
     assert proc.returncode == 2 and "beta1" in proc.stderr
     assert not (tmp_path / "x" / "report.html").exists()
+
+
+MSD = ("--model", f"{Path(__file__).parent / 'fixtures' / 'models' / 'plants.py'}:msd")
+MSD_ADRC = (*MSD, "--output", "pos", "--b0", "1", "--controller-bandwidth", "2")
+
+
+def test_report_model_summary_equals_analyse_loop(cli, tmp_path):
+    """``report --model`` (mass-spring-damper, --quick): self-contained HTML, summary.json with
+    the numbers of ``analyse loop --model`` for the same loop."""
+    out = tmp_path / "msd"
+    proc = cli("report", "--out", str(out), "--quick", *MSD_ADRC, "--json")
+    assert proc.returncode == 0, proc.stderr
+    d = json.loads(proc.stdout)
+    assert d["stable"] is True and d["first_line"].startswith("Stable closed loop")
+    assert d["responses"] == {"step": "ok", "disturbance F": "ok"}
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert not re.search(r'(src|href)="(?!data:)', html)
+    s = json.loads((out / "summary.json").read_text())
+    ref = cli("analyse", "loop", *MSD_ADRC, "--json", check=True)
+    a = json.loads(ref.stdout)
+    for key in ("stable", "verdict", "reason", "closed_loop_poles", "channels", "A", "B", "C", "D"):
+        assert s[key] == a[key], key
+    assert s["channels"]["F"]["gain_margin"] is None  # infinite: null, not a string
+
+
+def test_report_model_unstable_loop_is_a_result(cli, tmp_path):
+    out = tmp_path / "bad"
+    args = (*MSD, "--output", "pos", "--b0", "-1", "--controller-bandwidth", "2")
+    proc = cli("report", "--out", str(out), "--quick", *args)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("UNSTABLE closed loop")
+    s = json.loads((out / "summary.json").read_text())
+    assert s["stable"] is False and {r["status"] for r in s["responses"]} == {"diverged"}
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        ((*MSD, "--output", "nope", "--b0", "1", "--controller-bandwidth", "2"), "nope"),
+        ((*MSD_ADRC, "--eso", "paper"), "--eso is an option of the robot model"),
+        (("--model", "cartpol"), "did you mean 'cartpole'"),
+        ((*MSD,), "--output"),
+        (("--model", "cartpole", "--set", "M=-1"), "M"),
+    ],
+)
+def test_report_model_bad_input_exits_2_and_writes_nothing(args, needle, tmp_path, capsys):
+    out = tmp_path / "x"
+    assert main(["report", "--out", str(out), "--quick", *args]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_report_model_robot_is_the_default_report(cli, tmp_path):
+    """``--model robot`` is the robot's report: the same summary.json, byte for byte."""
+    runs = {}
+    for tag, extra in (("default", ()), ("robot", ("--model", "robot"))):
+        out = tmp_path / tag
+        cli("report", "--out", str(out), "--quick", "--no-simulation", *extra, check=True)
+        runs[tag] = (out / "summary.json").read_bytes()
+    assert runs["default"] == runs["robot"]

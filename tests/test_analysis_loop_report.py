@@ -1,0 +1,84 @@
+"""The HTML report of any closed loop (analysis/loop_report.py)."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from dmeda_ctrl.analysis.loop_report import build_loop_report, write_loop_report
+from dmeda_ctrl.analysis.model_loop import analyse_model_loop
+from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.io import dumps_json
+from dmeda_ctrl.models.entry import resolve_model
+from dmeda_ctrl.models.user_model import ControllerSpec
+
+PLANTS = Path(__file__).parent / "fixtures" / "models" / "plants.py"
+
+
+def _motor(**kw):
+    spec = ControllerSpec(output="omega", b0=2.0, controller_bandwidth=5.0, **kw)
+    return resolve_model(f"{PLANTS}:motor", controller=spec)
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rep") / "motor"
+    ml = _motor()
+    return ml, out, write_loop_report(out, ml, quick=True)
+
+
+def test_self_contained_html_with_every_section(written):
+    ml, out, res = written
+    html = res.html.read_text(encoding="utf-8")
+    assert not re.search(r'(src|href)="(?!data:)', html)  # no external files or URLs
+    assert not re.search(r"https?://", html)
+    images = re.findall(r'src="data:image/png;base64,[^"]+"', html)
+    assert len(images) == 7  # bode, nyquist, S/T, poles, observer sweep, two responses
+    for needle in ("Model", "Operating point", "Loops broken", "Observer gain study", "Recommendation rule",
+                   "Nonlinear responses", "J", "kg.m2", "Nyquist"):  # fmt: skip
+        assert needle in html, needle
+    body = html.split("<body>", 1)[1].lstrip()
+    assert body.startswith('<p id="verdict"') and res.summary["first_line"] in body.splitlines()[0]
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
+        "report.html",
+        "summary.json",
+    ]
+
+
+def test_summary_json_has_the_analyse_loop_numbers(written):
+    """The report's numbers are analyse_model_loop's (what ``analyse loop --model`` prints)."""
+    ml, out, res = written
+    s = json.loads((out / "summary.json").read_text())
+    ref = json.loads(dumps_json(analyse_model_loop(ml).to_dict()))
+    for key in ("stable", "verdict", "reason", "closed_loop_poles", "channels", "A", "B", "C", "D",
+                "operating_point"):  # fmt: skip
+        assert s[key] == ref[key], key
+    assert s["first_line"].startswith("MARGINALLY STABLE")  # theta is not fed back
+    assert "theta (not fed back)" in s["first_line"]
+    assert s["observer"]["available"] and s["observer"]["recommended_bandwidth_rad_s"] is not None
+    assert [r["status"] for r in s["responses"]] == ["ok", "ok"]
+    names = [p["name"] for p in s["model_summary"]["parameters"]]
+    assert names == ["J", "b", "K", "R", "L"] and s["model_summary"]["parameters"][0]["unit"] == "kg.m2"
+
+
+def test_unstable_loop_first_line_and_nothing_plotted_from_the_simulations(tmp_path):
+    ml = resolve_model(
+        f"{PLANTS}:msd", controller=ControllerSpec(output="pos", b0=-1.0, controller_bandwidth=2.0)
+    )
+    res = write_loop_report(tmp_path / "u", ml, quick=True)
+    html = res.html.read_text(encoding="utf-8")
+    first = html.split("<body>", 1)[1].strip().splitlines()[0]
+    assert "UNSTABLE closed loop" in first and "simulation sections marked diverged" in first
+    assert html.count('— <span class="bad">diverged</span>') == 2
+    assert len(re.findall(r'src="data:image/png', html)) == 5  # no response figures
+    assert res.summary["stable"] is False
+
+
+def test_no_simulation_and_the_robot(tmp_path):
+    rep = build_loop_report(_motor(), quick=True, simulate=False)
+    assert rep.responses == () and not any(k.startswith("response") for k in rep.figures)
+    with pytest.raises(AnalysisError, match="robot"):
+        build_loop_report(resolve_model("robot"))
