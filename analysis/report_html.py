@@ -15,7 +15,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +33,7 @@ from dmeda_ctrl.io import (
 
 from . import frequency as fq
 
-__all__ = ["ReportResult", "fmt", "small", "pole_text", "render", "write_html_report"]
+__all__ = ["ReportData", "ReportResult", "fmt", "small", "pole_text", "render", "write_html_report"]
 
 
 @dataclass(frozen=True)
@@ -71,6 +71,25 @@ class ReportResult:
             "seconds": self.seconds,
             "summary": self.summary,
         }
+
+
+@dataclass
+class ReportData:
+    """What the studies of a report produce (the robot's :func:`~.report.build_report_data`).
+
+    Attributes
+    ----------
+    context : dict
+        Template context (formatted strings and rows).
+    figures : dict of str to matplotlib.figure.Figure
+        The report's figures by name.
+    summary : dict
+        The key numbers (``summary.json``): stability verdict, margins, observer study.
+    """
+
+    context: dict[str, Any] = field(default_factory=dict)
+    figures: dict[str, Figure] = field(default_factory=dict)
+    summary: dict[str, Any] = field(default_factory=dict)
 
 
 def fmt(x: Any, digits: int = 4) -> str:
