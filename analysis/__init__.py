@@ -10,7 +10,12 @@ model_loop     any closed loop (``--model``) at its operating point: poles, verd
 observer       ESO gain study (closed forms + python-control), recommendation
 observer_sim   time-domain side of the study (square wave, friction limit cycle, noise)
 frequency      frequency responses and the report's figures
-report         the self-contained HTML report and the demo stage
+report         the robot's self-contained HTML report and the demo stage
+report_observer the robot report's ESO gain study section
+report_html    what the HTML reports share: formatting, rendering, the atomic writer
+loop_report    the HTML report of any closed loop (``dmeda report --model``)
+loop_observer  the observer gain study of any ADRC loop (ω_o sweep, recommendation rule)
+loop_response  nonlinear step and disturbance responses of any loop vs the linear prediction
 robustness     Monte Carlo robustness studies and worst-case search (``dmeda sweep``)
 
 The most used functions are importable from here (loaded lazily, so importing
@@ -45,6 +50,10 @@ _EXPORTS = {
     "recommend_bandwidth": "observer",
     "ObserverAnalysis": "observer",
     "write_report": "report",
+    "write_loop_report": "loop_report",
+    "build_loop_report": "loop_report",
+    "loop_observer_study": "loop_observer",
+    "loop_responses": "loop_response",
     "robustness_study": "robustness",
     "worst_case_search": "robustness",
     "LoopSpec": "robustness",

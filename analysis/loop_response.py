@@ -10,7 +10,8 @@
 
 each twice: the nonlinear loop (fixed-step RK4, :func:`dmeda_ctrl.models.integrators.rk4_step`)
 and the linearisation at the operating point (exact: the matrix exponential of the
-augmented system with the step held). The outputs are the loop's ``outputs``.
+augmented system with the step held). The signals compared are the loop's ``outputs`` and
+the plant states that are not among them.
 
 A run is **diverged** when its state becomes non-finite or its deviation from the
 operating point exceeds :data:`DIVERGENCE_FACTOR` times the linear prediction's largest
@@ -62,9 +63,9 @@ class ResponseComparison:
     t : ndarray
         Times [s] (empty when diverged).
     output_names : tuple of str
-        The loop's outputs.
+        The loop's outputs, then the plant states that are not outputs.
     nonlinear, linear : ndarray (N, n_y)
-        The outputs (empty when diverged).
+        Those signals (empty when diverged).
     max_difference : dict of str to float
         Per output, max |nonlinear − linear| over the run.
     peak_deviation : dict of str to float
@@ -240,6 +241,13 @@ def _compare(
             f"at t = {far[0] * dt:.4g} s",
         )  # fmt: skip
     nl_y = np.asarray(ml.loop.outputs.map(states.shape[0])(states.T, u, ml.p0), dtype=float).T
+    extra = _plant_states(ml.loop, names)
+    if extra:  # the plant's states that are not outputs (e.g. a pendulum angle) are shown too
+        cols = [ml.loop.states.index(n) for n in extra]
+        names = (*names, *extra)
+        nl_y = np.hstack([nl_y, states[:, cols]])
+        lin_y = np.hstack([lin_y, ml.x0[cols] + dx_lin[:, cols]])
+        y0 = np.concatenate([y0, ml.x0[cols]])
     diff = np.abs(nl_y - lin_y).max(axis=0)
     peak = np.abs(lin_y - y0).max(axis=0)
     return ResponseComparison(
@@ -254,6 +262,13 @@ def _compare(
         max_difference=dict(zip(names, map(float, diff))),
         peak_deviation=dict(zip(names, map(float, peak))),
     )
+
+
+def _plant_states(loop: Any, outputs: tuple[str, ...]) -> tuple[str, ...]:
+    """Names of the plant states (group ``plant``, else every state) that are not outputs."""
+    lay = loop.states
+    plant = lay.group("plant") if "plant" in getattr(lay, "groups", {}) else lay
+    return tuple(n for n in plant.names if n not in outputs)
 
 
 def _disturbance_matrix(ml: ModelLoop, disturbed: ca.Function) -> np.ndarray:

@@ -60,7 +60,10 @@ def test_cartpole_step_against_solve_ivp():
         lambda t, x: np.asarray(f(x, u, ml.p0)).ravel(), (0.0, step.t[-1]), ml.x0, rtol=1e-10, atol=1e-12
     )
     y_end = np.asarray(ml.loop.outputs(sol.y[:, -1], u, ml.p0)).ravel()
-    assert np.allclose(step.nonlinear[-1], y_end, rtol=1e-6, atol=1e-8)
+    assert step.output_names == ("x", "F", "disturbance_estimate", "theta", "dx", "dtheta")
+    states = [ml.loop.states.index(n) for n in step.output_names[3:]]  # plant states not outputs
+    expected = np.concatenate([y_end, sol.y[states, -1]])
+    assert np.allclose(step.nonlinear[-1], expected, rtol=1e-6, atol=1e-8)
     # the pendulum makes it nonlinear, but a 5 cm step stays close to the linear prediction
     assert step.max_difference["x"] < 0.05 * step.peak_deviation["x"]
 
