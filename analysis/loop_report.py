@@ -36,7 +36,7 @@ from dmeda_ctrl.models.entry import ModelLoop
 
 from . import frequency as fq
 from .loop_observer import LoopObserverStudy, loop_observer_study
-from .loop_response import ResponseComparison, loop_responses
+from .loop_response import ResponseComparison, check_amplitudes, loop_responses
 from .model_loop import ModelLoopAnalysis, analyse_model_loop
 from .report_html import ReportResult, fmt, pole_text, small, write_html_report
 
@@ -454,7 +454,11 @@ def write_loop_report(
     ------
     OutputPathError
         *out_dir* may not be written (checked before any work).
+    AnalysisError
+        A zero or non-finite *step* or *disturbance* (checked before any work).
     """
+
+    check_amplitudes(step, disturbance)  # before any work
 
     def build() -> tuple[dict[str, Any], dict[str, Figure], dict[str, Any]]:
         rep = build_loop_report(ml, quick=quick, simulate=simulate, step=step, disturbance=disturbance)

@@ -37,7 +37,7 @@ from dmeda_ctrl.models.integrators import rk4_step
 
 from .linearisation import LinearisationResult, linearise_function
 
-__all__ = ["ResponseComparison", "loop_responses", "response_grid", "DIVERGENCE_FACTOR"]
+__all__ = ["ResponseComparison", "loop_responses", "response_grid", "check_amplitudes", "DIVERGENCE_FACTOR"]
 
 #: A run whose deviation from the operating point exceeds this many times the linear
 #: prediction's (plus one) has left every region the linearisation describes: diverged.
@@ -107,6 +107,26 @@ class ResponseComparison:
             "max_difference": self.max_difference,
             "peak_deviation": self.peak_deviation,
         }
+
+
+def check_amplitudes(step: float, disturbance: float | None) -> None:
+    """Refuse a zero or non-finite step or disturbance height.
+
+    Parameters
+    ----------
+    step : float
+        Height of the reference step.
+    disturbance : float or None
+        Height of the disturbance steps (None: the default).
+
+    Raises
+    ------
+    AnalysisError
+        Naming the bad amplitude.
+    """
+    for label, v in (("step", step), ("disturbance", disturbance)):
+        if v is not None and not (math.isfinite(v) and v != 0.0):
+            raise AnalysisError(f"the {label} amplitude must be finite and nonzero, got {v!r}")
 
 
 def response_grid(poles: np.ndarray, quick: bool) -> tuple[float, float]:
@@ -316,9 +336,7 @@ def loop_responses(
     """
     if ml.loop is None:
         raise AnalysisError("the robot's responses are dmeda track's")
-    for label, v in (("step", step), ("disturbance", disturbance)):
-        if v is not None and not (math.isfinite(v) and v != 0.0):
-            raise AnalysisError(f"the {label} amplitude must be finite and nonzero, got {v!r}")
+    check_amplitudes(step, disturbance)
     loop = ml.loop
     inputs = list(ml.control_inputs)
     ref = loop.inputs.signals[0]

@@ -92,3 +92,37 @@ def test_response_grid_from_the_poles():
     assert dt == pytest.approx(1e-4) and duration == pytest.approx(0.4)
     duration, _ = response_grid(np.array([0.0, -2.0]), quick=True)  # the pole at 0 is ignored
     assert duration == pytest.approx(4.0)
+
+
+def _cubic_loop():
+    """ẋ = x³ + u_p under u_c = −2 (x − r): stable at 0 (pole −2), but a unit set-point step
+    escapes in finite time (x³ − 2x + 2 > 0 for every x above its only root −1.77)."""
+    import casadi as ca
+
+    from dmeda_ctrl.layout import layout
+    from dmeda_ctrl.models.entry import ModelLoop
+
+    x, r, p, up = ca.SX.sym("x"), ca.SX.sym("u"), ca.SX.sym("p"), ca.SX.sym("u_p")
+    uc = -2.0 * (x - r)
+    names = ["x", "u", "p"]
+
+    class Loop:
+        f = ca.Function("f", [x, r, p], [x**3 + uc], names, ["xdot"])
+        cut = ca.Function("cut", [x, up, r, p], [x**3 + up, uc], ["x", "u_p", "u", "p"], ["xdot", "u_c"])
+        outputs = ca.Function("y", [x, r, p], [x], names, ["y"])
+        states = layout("x", [("x", "m")])
+        inputs = layout("u", [("r", "m")])
+        parameters = layout("p", [("unused", "")])
+
+    z = np.zeros(1)
+    return ModelLoop(name="cubic", loop=Loop(), x0=z, u0=z, p0=z)
+
+
+def test_a_nonlinear_run_that_escapes_is_diverged_and_not_shown():
+    ml = _cubic_loop()
+    res = _run(ml, step=1.0, disturbance=0.1)
+    step, dist = res
+    assert step.status == "diverged" and step.t.size == 0 and step.nonlinear.size == 0
+    assert "non-finite" in step.reason or "left the operating point" in step.reason
+    assert dist.status == "ok"  # a small load step stays near the equilibrium
+    assert dist.max_difference["x"] < 0.05 * dist.peak_deviation["x"]

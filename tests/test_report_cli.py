@@ -85,6 +85,8 @@ def test_report_model_unstable_loop_is_a_result(cli, tmp_path):
         (("--model", "cartpol"), "did you mean 'cartpole'"),
         ((*MSD,), "--output"),
         (("--model", "cartpole", "--set", "M=-1"), "M"),
+        (("--model", "cartpole", "--step", "0"), "step amplitude"),
+        (("--model", "cartpole", "--disturbance", "nan"), "disturbance"),
     ],
 )
 def test_report_model_bad_input_exits_2_and_writes_nothing(args, needle, tmp_path, capsys):
