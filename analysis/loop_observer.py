@@ -274,7 +274,12 @@ def _row(
     a = analyse_observer(sub.loop.eso, square_wave=_step_spec(window, w))
     st = stability(loop_linearisation(sub), lyapunov=False)
     wc = ml.loop.controller_bandwidth
-    ksn = _control_noise(sub.loop, sub.x0, sub.u0, sub.p0, grid) if st.verdict != "unstable" else math.inf
+    point = sub.point()
+    ksn = (
+        _control_noise(sub.loop, point["x"], point["u"], point["p"], grid)
+        if st.verdict != "unstable"
+        else math.inf
+    )
     return LoopObserverRow(
         bandwidth=float(w),
         beta=tuple(float(b) for b in sub.loop.eso.beta),

@@ -222,13 +222,21 @@ def _rate(disturbed: ca.Function) -> ca.Function:
     return ca.Function("rate", [x, t, u, d, p], [disturbed(x, u, d, p)], ["x", "t", "u", "d", "p"], ["xdot"])
 
 
+def _point(ml: ModelLoop) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The operating point of *ml* (x0, u0, p0)."""
+    if ml.x0 is None or ml.u0 is None or ml.p0 is None:
+        raise AnalysisError(f"{ml.name} has no operating point")
+    return ml.x0, ml.u0, ml.p0
+
+
 def _nonlinear_run(
     ml: ModelLoop, rate: ca.Function, u: np.ndarray, d: np.ndarray, dt: float, steps: int
 ) -> tuple[np.ndarray, str]:
     """States of the nonlinear run, or an empty array and why it is not finite."""
+    x0, u0, p0 = _point(ml)
     run = rk4_step(rate, dt).mapaccum("response", steps)
-    traj = np.asarray(run(ml.x0, 0.0, u, d, ml.p0), dtype=float)
-    states = np.vstack([ml.x0, traj.T])
+    traj = np.asarray(run(x0, 0.0, u, d, p0), dtype=float)
+    states = np.vstack([x0, traj.T])
     bad = ~np.all(np.isfinite(states), axis=1)
     if bad.any():
         return np.zeros((0, 0)), f"non-finite state at t = {np.flatnonzero(bad)[0] * dt:.4g} s"
@@ -245,14 +253,15 @@ def _compare(
     grid: tuple[float, int],
 ) -> ResponseComparison:
     """Nonlinear against linear outputs of one run (*runs*: δu, nonlinear states, linear δx)."""
+    x0, u0, p0 = _point(ml)
     du, states, dx_lin = runs
     dt, steps = grid
     names = tuple(lin.output_names)
-    u = ml.u0 + du
-    y0 = np.asarray(ml.loop.outputs(ml.x0, ml.u0, ml.p0), dtype=float).ravel()
+    u = u0 + du
+    y0 = np.asarray(ml.loop.outputs(x0, u0, p0), dtype=float).ravel()
     lin_y = y0 + dx_lin @ np.asarray(lin.C).T + np.asarray(lin.D) @ du
     scale = 1.0 + float(np.abs(dx_lin).max(initial=0.0))
-    dev = np.abs(states - ml.x0).max(axis=1) if states.size else np.zeros(0)
+    dev = np.abs(states - x0).max(axis=1) if states.size else np.zeros(0)
     far = np.flatnonzero(dev > DIVERGENCE_FACTOR * scale)
     if far.size:
         return ResponseComparison(
@@ -260,14 +269,14 @@ def _compare(
             f"left the operating point by {dev[far[0]]:.3g} (> {DIVERGENCE_FACTOR:g} x the linear prediction) "
             f"at t = {far[0] * dt:.4g} s",
         )  # fmt: skip
-    nl_y = np.asarray(ml.loop.outputs.map(states.shape[0])(states.T, u, ml.p0), dtype=float).T
+    nl_y = np.asarray(ml.loop.outputs.map(states.shape[0])(states.T, u, p0), dtype=float).T
     extra = _plant_states(ml.loop, names)
     if extra:  # the plant's states that are not outputs (e.g. a pendulum angle) are shown too
         cols = [ml.loop.states.index(n) for n in extra]
         names = (*names, *extra)
         nl_y = np.hstack([nl_y, states[:, cols]])
-        lin_y = np.hstack([lin_y, ml.x0[cols] + dx_lin[:, cols]])
-        y0 = np.concatenate([y0, ml.x0[cols]])
+        lin_y = np.hstack([lin_y, x0[cols] + dx_lin[:, cols]])
+        y0 = np.concatenate([y0, x0[cols]])
     diff = np.abs(nl_y - lin_y).max(axis=0)
     peak = np.abs(lin_y - y0).max(axis=0)
     return ResponseComparison(
@@ -293,8 +302,9 @@ def _plant_states(loop: Any, outputs: tuple[str, ...]) -> tuple[str, ...]:
 
 def _disturbance_matrix(ml: ModelLoop, disturbed: ca.Function) -> np.ndarray:
     """∂ẋ/∂d at the operating point (the linear prediction's disturbance input)."""
+    x0, u0, p0 = _point(ml)
     n = disturbed.numel_in(2)
-    point = {"x": ml.x0, "u": ml.u0, "d": np.zeros(n), "p": ml.p0}
+    point = {"x": x0, "u": u0, "d": np.zeros(n), "p": p0}
     return np.asarray(linearise_function(disturbed, point, states="x", inputs=("d",)).B, dtype=float)
 
 
@@ -337,10 +347,13 @@ def loop_responses(
     if ml.loop is None:
         raise AnalysisError("the robot's responses are dmeda track's")
     check_amplitudes(step, disturbance)
+    u0 = _point(ml)[1]
     loop = ml.loop
     inputs = list(ml.control_inputs)
     ref = loop.inputs.signals[0]
-    items = [("step", f"step of {ref.name} by {step:g} {ref.unit}".rstrip(), float(step), None)]
+    items: list[tuple[str, str, float | None, int | None]] = [
+        ("step", f"step of {ref.name} by {step:g} {ref.unit}".rstrip(), float(step), None)
+    ]
     items += [(f"disturbance {n}", n, None, i) for i, n in enumerate(inputs)]
     if verdict == "unstable":
         why = f"not simulated: the linearised loop is unstable ({reason or 'a pole in the right half plane'})"
@@ -360,12 +373,12 @@ def loop_responses(
     du = np.zeros(loop.inputs.size)
     du[0] = step
     dx = _linear_run(A, B @ du, dt, steps)
-    states, bad = _nonlinear_run(ml, rate, ml.u0 + du, np.zeros(nd), dt, steps)
+    states, bad = _nonlinear_run(ml, rate, u0 + du, np.zeros(nd), dt, steps)
     first = items[0]
     out.append(
-        ResponseComparison(first[0], first[1], first[2], "diverged", bad)
+        ResponseComparison(first[0], first[1], float(step), "diverged", bad)
         if bad
-        else _compare(ml, lin, first[0], first[1], first[2], (du, states, dx), (dt, steps))
+        else _compare(ml, lin, first[0], first[1], float(step), (du, states, dx), (dt, steps))
     )
     if disturbance is None:
         effort = max((out[0].peak_deviation.get(n, 0.0) for n in inputs), default=0.0)
@@ -375,7 +388,7 @@ def loop_responses(
         d[i] = disturbance
         title = f"disturbance step of {disturbance:.4g} on {channel}"
         dx = _linear_run(A, Bd @ d, dt, steps)
-        states, bad = _nonlinear_run(ml, rate, ml.u0, d, dt, steps)
+        states, bad = _nonlinear_run(ml, rate, u0, d, dt, steps)
         zero = np.zeros(loop.inputs.size)
         out.append(
             ResponseComparison(name, title, float(disturbance), "diverged", bad)

@@ -9,9 +9,13 @@ exit status 0, the verdict on the report's first line and in ``summary.json``.
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
 from ..cli import add_output_folder, emit, finite_float
 from .model_options import RobotOption, add_model_arguments, check_robot_options, model_from_args
+
+if TYPE_CHECKING:
+    from ..config import Config
 
 HELP = "write the self-contained HTML analysis report (stability, margins, observer gain study; any --model)"
 
@@ -64,7 +68,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_model_arguments(parser)
 
 
-def _robot(args: argparse.Namespace, config: object) -> int:
+def _robot(args: argparse.Namespace, config: Config | None) -> int:
     from ..analysis.report import write_report
 
     res = write_report(
