@@ -35,6 +35,7 @@ TABLES = (
     "speed_timing",
     "planning",
     "planning_timing",
+    "report_timing",
 )
 
 
@@ -179,3 +180,16 @@ def test_model_targets_are_met():
     for case in data["cases"].values():
         assert case["poles_rel_diff"] <= POLE_MARGIN_RTOL and case["margins_rel_diff"] <= POLE_MARGIN_RTOL
         assert case["fd_rel_diff"] <= FD_RTOL and case["verdict"] == "stable"
+
+
+def test_report_speed_rows(quick_all):
+    """``dmeda bench report`` (in ``all``): the quick cart-pole report, timed, with its target
+    (the timing itself is not asserted: speed targets are measured, not unit-tested)."""
+    import csv
+
+    out, payload = quick_all
+    rows = list(csv.DictReader((out / "tables" / "report_timing.csv").open()))
+    assert [r["report"] for r in rows] == ["report --model cartpole --quick"]  # --quick: no full report
+    assert rows[0]["plant states"] == "4" and rows[0]["loop states"] == "7"
+    assert float(rows[0]["seconds"]) > 0 and float(rows[0]["target [s]"]) == 10.0
+    assert rows[0]["target"] in ("met", "NOT met")

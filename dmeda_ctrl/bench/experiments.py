@@ -11,7 +11,7 @@ from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.io import check_output_directory, output_directory
 from dmeda_ctrl.registry import Registry
 
-from . import exp_control, exp_planning, model_loop
+from . import exp_control, exp_planning, model_loop, model_report
 from .report import write_report
 from .results import BenchContext, ExperimentResult, Table
 from .runner import Executor
@@ -111,6 +111,7 @@ EXPERIMENTS.register("speed", exp_planning.speed, help="simulation speed benchma
 EXPERIMENTS.register("planning", exp_planning.planning, help="planning benchmarks")
 EXPERIMENTS.register("fmu", exp_planning.fmu, help="FMU co-simulation benchmark")
 EXPERIMENTS.register("model", model_loop.model, help="analyse loop --model: accuracy targets")
+EXPERIMENTS.register("report", model_report.report, help="report --model: speed targets")
 ALL = tuple(EXPERIMENTS)
 
 

@@ -39,6 +39,7 @@ CHOICES = (
     "planning",
     "fmu",
     "model",
+    "report",
 )
 
 __all__ = ["HELP", "CHOICES", "add_arguments", "run"]
