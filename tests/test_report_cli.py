@@ -11,9 +11,18 @@ import pytest
 from dmeda_ctrl.cli import main
 
 
-def test_report_cli_writes_html_and_pngs(cli, tmp_path):
-    out = tmp_path / "rep"
-    proc = cli("report", "--out", str(out), "--quick", "--no-simulation", "--png", "--json")
+@pytest.fixture(scope="module")
+def robot_report(tmp_path_factory):
+    """The default (robot) report, quick and without simulations, by the real CLI process."""
+    from conftest import run_cli
+
+    out = tmp_path_factory.mktemp("robot") / "rep"
+    proc = run_cli("report", "--out", str(out), "--quick", "--no-simulation", "--png", "--json")
+    return out, proc
+
+
+def test_report_cli_writes_html_and_pngs(robot_report):
+    out, proc = robot_report
     assert proc.returncode == 0, proc.stderr
     d = json.loads(proc.stdout)
     assert d["stable"] is True and d["verdict"] == "stable"
@@ -48,33 +57,38 @@ MSD = ("--model", f"{Path(__file__).parent / 'fixtures' / 'models' / 'plants.py'
 MSD_ADRC = (*MSD, "--output", "pos", "--b0", "1", "--controller-bandwidth", "2")
 
 
-def test_report_model_summary_equals_analyse_loop(cli, tmp_path):
+def _main(capsys, *argv):
+    """``dmeda ARGV`` in this process (the imports are shared): (status, stdout)."""
+    status = main(list(argv))
+    return status, capsys.readouterr().out
+
+
+def test_report_model_summary_equals_analyse_loop(capsys, tmp_path):
     """``report --model`` (mass-spring-damper, --quick): self-contained HTML, summary.json with
     the numbers of ``analyse loop --model`` for the same loop."""
     out = tmp_path / "msd"
-    proc = cli("report", "--out", str(out), "--quick", *MSD_ADRC, "--json")
-    assert proc.returncode == 0, proc.stderr
-    d = json.loads(proc.stdout)
+    status, stdout = _main(capsys, "report", "--out", str(out), "--quick", *MSD_ADRC, "--json")
+    assert status == 0
+    d = json.loads(stdout)
     assert d["stable"] is True and d["first_line"].startswith("Stable closed loop")
     assert d["responses"] == {"step": "ok", "disturbance F": "ok"}
     html = (out / "report.html").read_text(encoding="utf-8")
     assert not re.search(r'(src|href)="(?!data:)', html)
     s = json.loads((out / "summary.json").read_text())
-    ref = cli("analyse", "loop", *MSD_ADRC, "--json", check=True)
-    a = json.loads(ref.stdout)
+    status, stdout = _main(capsys, "analyse", "loop", *MSD_ADRC, "--json")
+    a = json.loads(stdout)
     for key in ("stable", "verdict", "reason", "closed_loop_poles", "channels", "A", "B", "C", "D"):
         assert s[key] == a[key], key
     assert s["channels"]["F"]["gain_margin"] is None  # infinite: null, not a string
 
 
-def test_report_model_unstable_loop_is_a_result(cli, tmp_path):
+def test_report_model_unstable_loop_is_a_result(capsys, tmp_path):
     out = tmp_path / "bad"
     args = (*MSD, "--output", "pos", "--b0", "-1", "--controller-bandwidth", "2")
-    proc = cli("report", "--out", str(out), "--quick", *args)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.startswith("UNSTABLE closed loop")
+    status, stdout = _main(capsys, "report", "--out", str(out), "--quick", "--no-simulation", *args)
+    assert status == 0 and stdout.startswith("UNSTABLE closed loop")
     s = json.loads((out / "summary.json").read_text())
-    assert s["stable"] is False and {r["status"] for r in s["responses"]} == {"diverged"}
+    assert s["stable"] is False and s["responses"] == []  # --no-simulation; the module test simulates
 
 
 @pytest.mark.parametrize(
@@ -97,11 +111,10 @@ def test_report_model_bad_input_exits_2_and_writes_nothing(args, needle, tmp_pat
     assert not out.exists()
 
 
-def test_report_model_robot_is_the_default_report(cli, tmp_path):
+def test_report_model_robot_is_the_default_report(robot_report, capsys, tmp_path):
     """``--model robot`` is the robot's report: the same summary.json, byte for byte."""
-    runs = {}
-    for tag, extra in (("default", ()), ("robot", ("--model", "robot"))):
-        out = tmp_path / tag
-        cli("report", "--out", str(out), "--quick", "--no-simulation", *extra, check=True)
-        runs[tag] = (out / "summary.json").read_bytes()
-    assert runs["default"] == runs["robot"]
+    default, _ = robot_report
+    out = tmp_path / "robot"
+    argv = ("report", "--out", str(out), "--quick", "--no-simulation", "--model", "robot")
+    assert _main(capsys, *argv)[0] == 0
+    assert (out / "summary.json").read_bytes() == (default / "summary.json").read_bytes()
