@@ -97,12 +97,16 @@ def first_line(name: str, analysis: ModelLoopAnalysis) -> str:
         ``"UNSTABLE closed loop (NAME): … — simulations marked diverged"``,
         ``"MARGINALLY STABLE closed loop (NAME): …"`` or ``"Stable closed loop (NAME): …"``.
     """
-    verdict = analysis.closed_loop.verdict
+    verdict, reason = analysis.closed_loop.verdict, analysis.reason
+    for prefix in ("unstable: ", "marginally stable: ", "stable: "):
+        if reason.startswith(prefix):  # the verdict is said once, in front
+            reason = reason[len(prefix) :]
+            break
     if verdict == "unstable":
-        return f"UNSTABLE closed loop ({name}): {analysis.reason} — simulation sections marked diverged"
+        return f"UNSTABLE closed loop ({name}): {reason} — simulation sections marked diverged"
     if verdict == "marginal":
-        return f"MARGINALLY STABLE closed loop ({name}): {analysis.reason}"
-    return f"Stable closed loop ({name}): {analysis.reason}"
+        return f"MARGINALLY STABLE closed loop ({name}): {reason}"
+    return f"Stable closed loop ({name}): {reason}"
 
 
 def _signal_rows(lay: Layout) -> list[dict[str, str]]:
