@@ -36,7 +36,7 @@ from dmeda_ctrl.models.entry import ModelLoop
 
 from . import frequency as fq
 from .loop_observer import LoopObserverStudy, loop_observer_study
-from .loop_response import ResponseComparison, check_amplitudes, loop_responses
+from .loop_response import DIVERGENCE_FACTOR, ResponseComparison, check_amplitudes, loop_responses
 from .model_loop import ModelLoopAnalysis, analyse_model_loop
 from .report_html import ReportResult, fmt, pole_text, small, write_html_report
 
@@ -409,6 +409,7 @@ def build_loop_report(
         "observer": _observer_context(study, figures),
         "responses": _response_context(responses, figures),
         "simulated": simulate,
+        "divergence_factor": f"{DIVERGENCE_FACTOR:g}",
     }
     summary = {
         "first_line": line,
