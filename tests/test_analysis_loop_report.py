@@ -82,3 +82,11 @@ def test_no_simulation_and_the_robot(tmp_path):
     assert rep.responses == () and not any(k.startswith("response") for k in rep.figures)
     with pytest.raises(AnalysisError, match="robot"):
         build_loop_report(resolve_model("robot"))
+
+
+def test_a_returned_loop_has_no_observer_study_and_says_why():
+    rep = build_loop_report(resolve_model(f"{PLANTS}:p_controlled_msd"), quick=True, simulate=False)
+    assert rep.context["observer"] == {"available": False, "reason": rep.observer.reason}
+    assert "no ESO" in rep.observer.reason and "observer_sweep" not in rep.figures
+    assert rep.summary["observer"]["available"] is False and rep.context["model"]["controller"] is None
+    assert rep.summary["channels"]["F"]["gain_margin"] is None  # P-controlled MSD: no phase crossover
