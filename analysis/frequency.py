@@ -19,6 +19,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.backends.backend_svg import FigureCanvasSVG
 from matplotlib.figure import Figure
+from matplotlib.ticker import NullFormatter
 from numpy.typing import ArrayLike
 
 from dmeda_ctrl.errors import AnalysisError
@@ -392,6 +393,7 @@ def sweep_figure(
     rows = int(math.ceil(n / cols))
     fig, axes = _new((9.0, 3.2 * rows), rows, cols)
     xs = np.asarray(x, dtype=float)
+    n_lines = max((len(lines) for lines in curves.values()), default=0)
     for k, (panel, lines) in enumerate(curves.items()):
         ax = axes[k // cols, k % cols]
         lin = panel in linear_panels
@@ -399,10 +401,12 @@ def sweep_figure(
             y = np.asarray(ys, dtype=float)
             ok = np.isfinite(y) & (lin | (y > 0))
             ax.plot(xs[ok], y[ok], marker=".", label=label)
-        for label, m in (marks or {}).items():
+        for j, (label, m) in enumerate((marks or {}).items()):
             if panel in m and np.isfinite(m[panel]) and (lin or m[panel] > 0):
-                ax.plot([m["x"]], [m[panel]], marker="*", ms=14, ls="none", label=label)
+                color = f"C{(n_lines + j) % 10}"  # one colour per mark on every panel
+                ax.plot([m["x"]], [m[panel]], marker="*", ms=14, ls="none", label=label, color=color)
         ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())  # no crowded labels on a short range
         if lin:
             ax.axhline(0.0, color="r", lw=0.8, ls="--")
         else:
