@@ -32,6 +32,7 @@ TABLES = (
     "speed_timing",
     "planning",
     "planning_timing",
+    "report_timing",
 )
 
 
@@ -133,3 +134,16 @@ def test_bad_input(cli, tmp_path):
         run_bench(["fig12"], tmp_path / "y")
     with pytest.raises(ConfigError, match="executor must be one of"):
         Executor("threads")
+
+
+def test_report_speed_rows(quick_all):
+    """``dmeda bench report`` (in ``all``): the quick cart-pole report, timed, with its target
+    (the timing itself is not asserted: speed targets are measured, not unit-tested)."""
+    import csv
+
+    out, payload = quick_all
+    rows = list(csv.DictReader((out / "tables" / "report_timing.csv").open()))
+    assert [r["report"] for r in rows] == ["report --model cartpole --quick"]  # --quick: no full report
+    assert rows[0]["plant states"] == "4" and rows[0]["loop states"] == "7"
+    assert float(rows[0]["seconds"]) > 0 and float(rows[0]["target [s]"]) == 10.0
+    assert rows[0]["target"] in ("met", "NOT met")

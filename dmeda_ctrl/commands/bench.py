@@ -40,6 +40,7 @@ CHOICES = (
     "fmu",
     "codegen",
     "model",
+    "report",
 )
 
 __all__ = ["HELP", "CHOICES", "add_arguments", "run"]
