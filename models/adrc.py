@@ -97,8 +97,9 @@ class ADRCLoop:
         ``adrc_outputs(x, u, p) -> y[3]``: output, control input, disturbance estimate.
     cut : casadi.Function
         ``adrc_cut(x, u_p, u, p) -> (xdot, u_c)``: the loop broken at the controlled input
-        (the plant gets ``u_p``, the controller computes ``u_c``); the loop transfer
-        function is ``L = −u_c/u_p``.
+        (the plant gets ``u_p``; the controller computes ``u_c`` and its ESO is driven by
+        that same ``u_c``, the controller's own signal, as on the controller's side of the
+        break); the loop transfer function is ``L = −u_c/u_p``.
     plant : casadi.Function
         The plant ``ode``.
     states, inputs, parameters, output_layout : Layout
@@ -384,7 +385,9 @@ def _assemble(
         return ca.vertcat(*rest[:c], value, *rest[c:])
 
     def rates(applied: ca.SX) -> ca.SX:
-        return ca.vertcat(fn(xp, plant_input(applied), p), eso.function(z, xp[j], applied))
+        # the ESO is part of the controller: it is driven by the controller's own u_c, never by
+        # what reaches the plant (the break point of the loop-at-a-time margins lies between)
+        return ca.vertcat(fn(xp, plant_input(applied), p), eso.function(z, xp[j], u_c))
 
     names = ["x", "u", "p"]
     f = ca.Function("adrc_loop", [x, u, p], [rates(u_c)], names, ["xdot"])

@@ -104,7 +104,7 @@ def test_loop_of_a_user_model(capsys):
     assert d["reason"].startswith("stable: slowest pole")
     assert set(d["channels"]) == {"F"}
     ch = d["channels"]["F"]
-    assert ch["gain_margin"] is None and 0 < ch["phase_margin_deg"] < 180
+    assert isinstance(ch["gain_margin"], float) and ch["gain_margin"] > 1 and 0 < ch["phase_margin_deg"] < 180
     assert ch["delay_margin_s"] == pytest.approx(
         np.radians(ch["phase_margin_deg"]) / ch["gain_crossover_rad_s"]
     )

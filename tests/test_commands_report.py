@@ -79,7 +79,8 @@ def test_report_model_summary_equals_analyse_loop(capsys, tmp_path):
     a = json.loads(stdout)
     for key in ("stable", "verdict", "reason", "closed_loop_poles", "channels", "A", "B", "C", "D"):
         assert s[key] == a[key], key
-    assert s["channels"]["F"]["gain_margin"] is None  # infinite: null, not a string
+    gm = s["channels"]["F"]["gain_margin"]  # a number (null would be infinite), never a string
+    assert isinstance(gm, float) and gm > 1
 
 
 def test_report_model_unstable_loop_is_a_result(capsys, tmp_path):

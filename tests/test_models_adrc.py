@@ -208,3 +208,30 @@ def test_adrc_rejects_uncontrolled_output_and_bad_functions():
     bad = ca.Function("f", [x, u], [x], ["x", "u"], ["xdot"])
     with pytest.raises(ModelError, match="must be ode\\(x, u, p\\)"):
         adrc_controller(bad, 0, 1.0, 1.0)
+
+
+def test_cut_is_the_loop_broken_at_the_plant_input_with_the_eso_on_the_controller_side():
+    """L = −u_c/u_p of ``cut`` equals the hand-built 2-DOF loop C(s)·P(s) (1e-10 relative).
+
+    Plant y' = b u (b = 3) under first-order ADRC with b0 = 2: the controller is the ESO
+    z' = A z + B_0 u + β (y − z1) with u = −(k1 z1 + z2)/b0 (r = 0) — the ESO driven by the
+    controller's own u, so C(s) = K (sI − A + B_0 K + β c)^−1 β; the loop is L = C(s) b/s.
+    An ESO fed what reaches the plant instead would compensate any gain change at the break:
+    an infinite gain margin that the real loop does not have.
+    """
+    b, b0, wc, wo = 3.0, 2.0, 4.0, 20.0
+    x, u, p = ca.SX.sym("x"), ca.SX.sym("u"), ca.SX.sym("p")
+    fn = ca.Function("ode", [x, u, p], [b * u], ["x", "u", "p"], ["xdot"])
+    loop = adrc_controller(fn, 0, b0, wc, wo)
+    xs, ups = ca.SX.sym("x", loop.states.size), ca.SX.sym("up")
+    xdot, u_c = loop.cut(xs, ups, ca.DM.zeros(loop.inputs.size), ca.DM.zeros(1))
+    jac = ca.Function("j", [xs, ups], [ca.jacobian(xdot, xs), ca.jacobian(xdot, ups), ca.jacobian(u_c, xs)])
+    A, B, C = (np.asarray(m, dtype=float) for m in jac(np.zeros(loop.states.size), 0.0))
+    beta = np.array([[2 * wo], [wo**2]])
+    Ae, Be, ce = np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[b0], [0.0]]), np.array([[1.0, 0.0]])
+    K = np.array([[wc, 1.0]]) / b0
+    for w in (0.1, 1.0, 4.0, 20.0, 300.0):
+        s = 1j * w
+        l_cut = -(C @ np.linalg.solve(s * np.eye(3) - A, B))[0, 0]
+        c_s = (K @ np.linalg.solve(s * np.eye(2) - Ae + Be @ K + beta @ ce, beta))[0, 0]
+        assert l_cut == pytest.approx(c_s * b / s, rel=1e-10), w
