@@ -45,7 +45,7 @@ from dmeda_ctrl.options import require_int, require_positive
 from dmeda_ctrl.rng import make_rng
 
 from .distributions import DISTRIBUTIONS, Distribution, parse_distribution, parse_distribution_list
-from .robustness_tasks import EXECUTORS, check_executor, evaluate_study
+from .robustness_tasks import EXECUTORS, TASK_RUNS, check_executor, evaluate_study
 
 __all__ = [
     "DISTRIBUTIONS",
@@ -327,7 +327,7 @@ def robustness_study(
     executor: str = "serial",
     workers: int | None = None,
     scheduler: Any = None,
-    task_runs: int = 32,
+    task_runs: int = TASK_RUNS,
     threads: int = 1,
     initial_offset: float = 0.0,
 ) -> RobustnessResult:
@@ -350,7 +350,8 @@ def robustness_study(
     executor : {"serial", "thread", "process", "dask"}
         Where the tasks run.
     workers : int, optional
-        Threads / processes of the local pools (default 2).
+        Threads / processes of the local pools (default 2; at most one per task, and at
+        most the ``workers`` limit, ``DMEDA_MAX_WORKERS``).
     scheduler : str or distributed.Client, optional
         The dask scheduler (``executor="dask"``).
     task_runs : int
@@ -374,7 +375,8 @@ def robustness_study(
     runs = require_int("runs", runs, 1)
     check_limit("batch", runs, f"a sweep of {runs} runs")
     require_positive("duration", duration)
-    w, size = check_executor(executor, workers, task_runs)
+    w, size = check_executor(executor, workers, task_runs, runs)
+    check_limit("workers", require_int("threads", threads, 1), f"{threads} threads per task")
     gen = make_rng(seed)
     params = sample_parameters(loop, dists, runs, sampling, gen)
     seeds: list[int | None] = [int(s) for s in gen.integers(0, 2**32, size=runs)]

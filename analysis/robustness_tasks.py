@@ -6,18 +6,27 @@ A study's runs are split into tasks of :func:`~dmeda_ctrl.models.batch.simulate_
 (:func:`merge_batches`) does not depend on the executor.  :func:`batch_task` is a module-level
 function of picklable arguments: worker processes and dask workers import it and rebuild
 the closed loop from its :class:`~.robustness.LoopSpec`.
+
+An interrupt (Ctrl-C, SIGTERM) or a failed task stops the map at once: queued tasks are
+cancelled, the workers of a process pool are ended, the running tasks of a thread pool stop
+within one chunk of steps (their stop event), and the futures of a dask client are
+cancelled; nothing of the unfinished study is returned.  The pools never have more workers
+than tasks, nor more than the ``workers`` limit (:mod:`dmeda_ctrl.limits`).
 """
 
 from __future__ import annotations
 
 import difflib
 import os
-from concurrent.futures import ThreadPoolExecutor
+import threading
+import time
+from concurrent.futures import FIRST_EXCEPTION, Future, ThreadPoolExecutor, wait
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from dmeda_ctrl.errors import AnalysisError, ConfigError
+from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.models.batch import BatchResult, simulate_batch
 from dmeda_ctrl.options import require_int
 from dmeda_ctrl.workers import process_pool
@@ -25,14 +34,32 @@ from dmeda_ctrl.workers import process_pool
 if TYPE_CHECKING:  # the spec's module imports this one
     from .robustness import LoopSpec
 
-__all__ = ["EXECUTORS", "batch_task", "map_tasks", "merge_batches", "evaluate_study", "check_executor"]
+__all__ = [
+    "EXECUTORS",
+    "TASK_RUNS",
+    "batch_task",
+    "map_tasks",
+    "merge_batches",
+    "evaluate_study",
+    "check_executor",
+]
 
 #: Where the tasks of a study run.
 EXECUTORS = ("serial", "thread", "process", "dask")
 
+#: Seconds between two looks at the futures of a dask study.
+DASK_POLL_S = 0.05
+
+#: Runs per task of a study (default).
+TASK_RUNS = 32
+
 
 def batch_task(
-    spec: LoopSpec, params: np.ndarray, seeds: list[int | None], settings: dict[str, Any]
+    spec: LoopSpec,
+    params: np.ndarray,
+    seeds: list[int | None],
+    settings: dict[str, Any],
+    stop: threading.Event | None = None,
 ) -> BatchResult:
     """One task of a study (module level: it runs in worker processes and on dask workers).
 
@@ -46,6 +73,8 @@ def batch_task(
         Their noise seeds (None without noise).
     settings : dict
         ``duration``, ``dt``, ``initial_offset``, ``threads`` (and ``runs_per_call``).
+    stop : threading.Event, optional
+        Set to end the task early (:func:`~dmeda_ctrl.models.batch.simulate_batch`).
 
     Returns
     -------
@@ -62,6 +91,7 @@ def batch_task(
         seeds=[int(s) for s in seeds if s is not None] if noisy else None,
         threads=settings["threads"],
         runs_per_call=settings.get("runs_per_call"),
+        stop=stop,
     )
 
 
@@ -75,7 +105,9 @@ def map_tasks(
     executor : {"serial", "thread", "process", "dask"}
         Where the tasks run.
     fn : callable
-        A module-level function (picklable for processes and dask).
+        A module-level function (picklable for processes and dask); under the thread
+        executor it is called with a keyword ``stop``, a :class:`threading.Event` set when
+        the map is abandoned.
     tasks : list of tuple
         Positional arguments of each call.
     workers : int
@@ -91,13 +123,33 @@ def map_tasks(
     if executor == "serial":
         return [fn(*t) for t in tasks]
     if executor == "thread":
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            return list(pool.map(lambda t: fn(*t), tasks))
+        return _map_threads(fn, tasks, workers)
     if executor == "process":
-        with process_pool(workers) as pool:
-            futures = [pool.submit(fn, *t) for t in tasks]
-            return [f.result() for f in futures]
+        with process_pool(workers) as pool:  # on an exception the pool ends its workers
+            return _results([pool.submit(fn, *t) for t in tasks])
     return _map_dask(fn, tasks, scheduler)
+
+
+def _results(futures: list[Future]) -> list[Any]:
+    """The futures' results in order; the first failure is raised as soon as it happens."""
+    done, _ = wait(futures, return_when=FIRST_EXCEPTION)
+    for f in futures:
+        exc = f.exception() if f in done else None
+        if exc is not None:
+            raise exc
+    return [f.result() for f in futures]
+
+
+def _map_threads(fn: Any, tasks: list[tuple[Any, ...]], workers: int) -> list[Any]:
+    stop = threading.Event()
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="dmeda-sweep")
+    try:
+        return _results([pool.submit(fn, *t, stop=stop) for t in tasks])
+    except BaseException:  # Ctrl-C, SIGTERM or a failed task: the running tasks stop too
+        stop.set()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _map_dask(fn: Any, tasks: list[tuple[Any, ...]], scheduler: Any) -> list[Any]:
@@ -114,12 +166,33 @@ def _map_dask(fn: Any, tasks: list[tuple[Any, ...]], scheduler: Any) -> list[Any
         client = Client(scheduler, timeout="10s") if own else scheduler
     except (OSError, TimeoutError) as exc:
         raise AnalysisError(f"cannot connect to the dask scheduler {scheduler}: {exc}") from None
+    futures: list[Any] = []
     try:
         futures = [client.submit(fn, *t, pure=False) for t in tasks]
+        _wait_dask(futures)
         return list(client.gather(futures))
+    except BaseException:  # Ctrl-C, SIGTERM or a failed task: the cluster drops the rest
+        if futures:
+            client.cancel(futures)
+        raise
     finally:
         if own:
             client.close()
+
+
+def _wait_dask(futures: list[Any], poll: float = DASK_POLL_S) -> None:
+    """Until every future is done or one failed, polled from this thread.
+
+    A blocking ``client.gather`` would leave its coroutine pending in the client's event
+    loop when Ctrl-C interrupts it; closing the client then logs asyncio tracebacks.
+    """
+    pending = list(futures)
+    while pending:
+        if any(f.status == "error" for f in pending):
+            return  # the gather raises its error
+        pending = [f for f in pending if not f.done()]
+        if pending:
+            time.sleep(poll)
 
 
 def merge_batches(parts: list[BatchResult]) -> BatchResult:
@@ -176,7 +249,9 @@ def evaluate_study(
     return merge_batches(map_tasks(run["executor"], batch_task, tasks, run["workers"], run["scheduler"]))
 
 
-def check_executor(executor: str, workers: int | None, task_runs: int) -> tuple[int, int]:
+def check_executor(
+    executor: str, workers: int | None, task_runs: int, runs: int | None = None
+) -> tuple[int, int]:
     """Validate the executor settings ("did you mean" for an unknown executor).
 
     Parameters
@@ -184,9 +259,12 @@ def check_executor(executor: str, workers: int | None, task_runs: int) -> tuple[
     executor : str
         A name of :data:`EXECUTORS`.
     workers : int, optional
-        Pool size (default: 2, at most the CPU count).
+        Pool size (default: 2, at most the CPU count); at most the ``workers`` limit
+        (``DMEDA_MAX_WORKERS``) for the local pools.
     task_runs : int
         Runs per task.
+    runs : int, optional
+        Runs of the study: the pool never has more workers than tasks.
 
     Returns
     -------
@@ -198,4 +276,9 @@ def check_executor(executor: str, workers: int | None, task_runs: int) -> tuple[
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise ConfigError(f"unknown executor {executor!r}{hint} valid: {', '.join(EXECUTORS)}")
     w = require_int("workers", workers if workers is not None else min(2, os.cpu_count() or 1), 1)
-    return w, require_int("task_runs", task_runs, 1)
+    if executor in ("thread", "process"):
+        check_limit("workers", w, f"--workers {w}")
+    size = require_int("task_runs", task_runs, 1)
+    if runs is not None:
+        w = min(w, -(-require_int("runs", runs, 1) // size))
+    return w, size

@@ -21,6 +21,7 @@ __all__ = [
     "PlanningError",
     "SimulationError",
     "DivergenceError",
+    "RunStopped",
     "FMUError",
     "FMUInputError",
     "BenchmarkError",
@@ -99,6 +100,10 @@ class DivergenceError(SimulationError):
         super().__init__(message)
         self.t = t
         self.reason = reason or message
+
+
+class RunStopped(DmedaError, RuntimeError):
+    """A computation was stopped before it finished (its stop event was set); it has no result."""
 
 
 class FMUError(DmedaError, RuntimeError):

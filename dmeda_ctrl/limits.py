@@ -21,7 +21,7 @@ fmu_bytes     ``DMEDA_MAX_FMU_BYTES``     1 GiB uncompressed content of one FMU 
 fmu_ratio     ``DMEDA_MAX_FMU_RATIO``     200: uncompressed / compressed size of an FMU member
 batch         ``DMEDA_MAX_BATCH``         1e6 runs of one batch or sweep
 population    ``DMEDA_MAX_POPULATION``    1e6 individuals × dimensions of an optimiser
-workers       ``DMEDA_MAX_WORKERS``       64 worker processes of one run
+workers       ``DMEDA_MAX_WORKERS``       64 worker processes or threads of one pool
 ============  ==========================  ==============================================
 """
 
@@ -68,7 +68,7 @@ for _limit in (
     Limit("fmu_ratio", "DMEDA_MAX_FMU_RATIO", 200, "times the compressed size"),
     Limit("batch", "DMEDA_MAX_BATCH", 1_000_000, "runs"),
     Limit("population", "DMEDA_MAX_POPULATION", 1_000_000, "individuals x dimensions"),
-    Limit("workers", "DMEDA_MAX_WORKERS", 64, "worker processes"),
+    Limit("workers", "DMEDA_MAX_WORKERS", 64, "workers"),
 ):
     LIMITS.register(_limit.name, _limit)
 

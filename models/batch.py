@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from dmeda_ctrl.errors import DivergenceError, ModelError
+from dmeda_ctrl.errors import DivergenceError, ModelError, RunStopped
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import require_int
 from dmeda_ctrl.rng import make_rng
@@ -339,6 +339,7 @@ def simulate_batch(
     runs_per_call: int | None = None,
     monitor: bool | MonitorOptions = True,
     delay_method: str = "shift",
+    stop: threading.Event | None = None,
 ) -> BatchResult:
     """Simulate *loop* once per parameter set (fixed-step RK4, groups of runs on worker threads).
 
@@ -374,6 +375,9 @@ def simulate_batch(
         Divergence monitor per run (default on).
     delay_method : {"shift", "pade"}
         Delay representation.
+    stop : threading.Event, optional
+        Set by another thread to end the batch early: the workers stop within one chunk of
+        steps and :class:`~dmeda_ctrl.errors.RunStopped` is raised (no partial result).
 
     Returns
     -------
@@ -400,6 +404,8 @@ def simulate_batch(
         "edges": loop.disturbance.profile.edges_until(loop.t0 + n_steps * dt),
         "every": every,
         "traces": _trace_columns(loop, sim, trace_signals) if every else {},
+        "stop": stop,
+        "halt": threading.Event(),
     }
     groups = [list(range(start, min(start + size, n))) for start in range(0, n, size)]
     workers = min(threads, len(groups))
@@ -419,19 +425,25 @@ def _run_groups(
     n_steps: int,
     settings: dict[str, Any],
 ) -> list[_Run]:
-    """Every group of runs, on *workers* threads taking groups from one queue (own buffers)."""
+    """Every group of runs, on *workers* threads taking groups from one queue (own buffers).
+
+    When a worker fails, or the caller is interrupted (Ctrl-C, SIGTERM), ``settings["halt"]``
+    is set: the other workers stop within one chunk, and the first real error is raised (not
+    the :class:`RunStopped` of a worker that was halted).
+    """
     pending = iter(groups)
-    lock, stop = threading.Lock(), threading.Event()
+    lock, halt = threading.Lock(), settings["halt"]
 
     def work() -> list[_Run]:
         group = _Group(sim, size)
         done: list[_Run] = []
-        while not stop.is_set():
+        while not halt.is_set():
             with lock:
                 index = next(pending, None)
             if index is None:
                 break
             done += _run_group(loop, sim, group, index, params, n_steps, settings)
+        _check_stop(settings)
         return done
 
     if workers <= 1:
@@ -441,11 +453,24 @@ def _run_groups(
         try:
             finished, _ = wait(futures, return_when=FIRST_EXCEPTION)
             if any(f.exception() is not None for f in finished):
-                stop.set()  # a failed worker: the others stop after their current group
-            return [run for f in futures for run in f.result()]
+                halt.set()  # a failed worker: the others stop within their current chunk
+            wait(futures)
         except BaseException:  # Ctrl-C or SIGTERM while waiting: likewise
-            stop.set()
+            halt.set()
             raise
+        errors = [f.exception() for f in futures if f.exception() is not None]
+        if errors:
+            raise next((e for e in errors if not isinstance(e, RunStopped)), errors[0])
+        return [run for f in futures for run in f.result()]
+
+
+def _check_stop(settings: dict[str, Any]) -> None:
+    """Raise :class:`RunStopped` when the caller's stop event, or the batch's halt, is set."""
+    stop = settings.get("stop")
+    if stop is not None and stop.is_set():
+        raise RunStopped("the batch was stopped before its runs finished")
+    if settings["halt"].is_set():
+        raise RunStopped("the batch was halted: another of its workers failed or was interrupted")
 
 
 def _run_group(
@@ -461,6 +486,7 @@ def _run_group(
     m, n_samples = group.m, n_steps + 1
     level = loop.options.noise
     for k0 in range(0, n_samples, m):
+        _check_stop(settings)
         if all(r.failed is not None for r in runs):
             break
         valid = max(0, min(m, n_steps - k0))

@@ -263,6 +263,15 @@ LIMITS = [
     C("limit", "optimize sphere --iterations 1e9", 2, "DMEDA_MAX_BATCH"),
     C("limit", "bench table1 --runs 1e9 --out o", 2, "DMEDA_MAX_BATCH"),
     C("limit", "bench table1 --workers 100000 --out o", 2, "DMEDA_MAX_WORKERS"),
+    # checked before the closed loop is built and before any worker is forked
+    C(
+        "limit",
+        "sweep mass=normal(20,2) --runs 4 --executor process --workers 100000 --out o",
+        2,
+        "--workers 100000 needs 1e+05 workers, more than the limit of 64 (set DMEDA_MAX_WORKERS",
+    ),
+    C("limit", "sweep mass=normal(20,2) --executor thread --workers 65 --out o", 2, "DMEDA_MAX_WORKERS"),
+    C("limit", "sweep mass=normal(20,2) --threads 100000 --out o", 2, "--threads 100000 needs"),
 ]
 
 MAPS = [

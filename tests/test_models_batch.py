@@ -7,12 +7,13 @@ states bitwise), the streaming metrics against :func:`tracking_metrics` on whole
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
 import pytest
 
-from dmeda_ctrl.errors import LimitError, ModelError
+from dmeda_ctrl.errors import LimitError, ModelError, RunStopped
 from dmeda_ctrl.models import chunk_build, fixed_step
 from dmeda_ctrl.models.batch import METRIC_NAMES, parameter_matrix, simulate_batch
 from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
@@ -159,6 +160,48 @@ def test_an_interrupt_while_waiting_stops_the_workers(monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         simulate_batch(loop, np.tile(loop.p0, (10, 1)), 1.0, threads=2, runs_per_call=1)
     assert len(started) <= 4, started
+
+
+#: A run of this long takes seconds (2e7 steps): a worker that did not stop mid-run shows.
+_LONG_RUN = 20000.0
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_stop_event_ends_the_batch_within_a_chunk(threads):
+    """The caller's stop event (set 0.2 s in) ends runs of seconds at once: RunStopped, no
+    partial result."""
+    loop = closed_loop(reference="line")
+    stop = threading.Event()
+    timer = threading.Timer(0.2, stop.set)
+    start = time.monotonic()
+    timer.start()
+    try:
+        with pytest.raises(RunStopped, match="stopped before its runs finished"):
+            simulate_batch(loop, np.tile(loop.p0, (2, 1)), _LONG_RUN, threads=threads, stop=stop)
+    finally:
+        timer.cancel()
+    assert time.monotonic() - start < 2.0
+
+
+def test_a_failing_worker_halts_a_busy_one_mid_run_and_its_error_is_raised(monkeypatch):
+    """The second worker fails 0.2 s in while the first is inside a run of seconds: the first
+    stops within a chunk, and the caller gets the failure, not the first worker's RunStopped."""
+    from dmeda_ctrl.models import batch as batch_module
+
+    real = batch_module._start_runs
+
+    def start_runs(loop, sim, group, index, params, settings):
+        if index == [1]:
+            time.sleep(0.2)
+            raise MemoryError("worker failed")
+        return real(loop, sim, group, index, params, settings)
+
+    monkeypatch.setattr(batch_module, "_start_runs", start_runs)
+    loop = closed_loop(reference="line")
+    start = time.monotonic()
+    with pytest.raises(MemoryError, match="worker failed"):
+        simulate_batch(loop, np.tile(loop.p0, (2, 1)), _LONG_RUN, threads=2, runs_per_call=1)
+    assert time.monotonic() - start < 2.0
 
 
 def test_batch_limits(monkeypatch):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 import tracemalloc
 
 import numpy as np
@@ -19,6 +20,7 @@ from dmeda_ctrl.analysis.robustness import (
     sample_parameters,
     worst_case_search,
 )
+from dmeda_ctrl.analysis.robustness_tasks import check_executor
 from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.models.closed_loop import closed_loop
 
@@ -190,3 +192,53 @@ def test_study_output_folder(tmp_path):
     html = (tmp_path / "index.html").read_text()
     assert "data:image/png;base64," in html and "http" not in html.split("<body>")[1]
     assert json.loads((tmp_path / "summary.json").read_text())["runs"] == 5
+
+
+def test_pools_have_at_most_one_worker_per_task_and_at_most_the_limit(monkeypatch):
+    """``--workers 100000 --runs 4`` forked 100000 processes up front: the pool is capped at
+    the tasks, and a count over DMEDA_MAX_WORKERS is refused before any pool is made."""
+    from dmeda_ctrl.analysis import robustness_tasks
+    from dmeda_ctrl.errors import LimitError
+
+    assert check_executor("process", 8, 32, runs=4) == (1, 32)
+    assert check_executor("thread", 8, 2, runs=5) == (3, 2)
+    assert check_executor("process", 2, 2, runs=100) == (2, 2)
+    made: list[int] = []
+    real = robustness_tasks.process_pool
+    monkeypatch.setattr(robustness_tasks, "process_pool", lambda n: made.append(n) or real(n))
+    res = _study("process", workers=8)
+    assert made == [3] and res.meta["workers"] == 3  # 6 runs in tasks of 2
+    for executor in ("process", "thread"):
+        with pytest.raises(
+            LimitError,
+            match=r"--workers 65 needs 65 workers, more than the limit of 64 \(set DMEDA_MAX_WORKERS",
+        ):
+            _study(executor, workers=65)
+    with pytest.raises(LimitError, match="1000 threads per task.*DMEDA_MAX_WORKERS"):
+        _study("serial", threads=1000)
+    assert made == [3]
+    monkeypatch.setenv("DMEDA_MAX_WORKERS", "100")
+    assert check_executor("process", 65, 1, runs=100) == (65, 1)
+
+
+def test_a_thread_study_stops_its_running_tasks_when_one_fails(monkeypatch):
+    """A failed task (or Ctrl-C) stops the map: the other running task ends within a chunk
+    (its stop event) instead of finishing its runs of seconds."""
+    from dmeda_ctrl.analysis import robustness_tasks
+
+    real = robustness_tasks.batch_task
+
+    def task(spec, params, seeds, settings, stop=None):
+        if params.shape[0] == 1:
+            time.sleep(0.2)
+            raise MemoryError("task failed")
+        return real(spec, params, seeds, settings, stop=stop)
+
+    monkeypatch.setattr(robustness_tasks, "batch_task", task)
+    start = time.monotonic()
+    with pytest.raises(MemoryError, match="task failed"):
+        robustness_study(
+            LoopSpec(reference="line"), SPECS[:1], runs=3, duration=20000.0, executor="thread",
+            workers=2, task_runs=2,
+        )  # fmt: skip
+    assert time.monotonic() - start < 3.0

@@ -3,6 +3,13 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
 
 
 def test_sweep_writes_its_folder_and_one_json_object(cli, tmp_path):
@@ -50,3 +57,83 @@ def test_sweep_bad_input_exits_2_with_one_line(cli, tmp_path):
     (user / "notes.txt").write_text("keep me")
     proc = cli("sweep", "mass=normal(20,2)", "--runs", "2", "--duration", "1", "--out", str(user), "--force")
     assert proc.returncode == 2 and (user / "notes.txt").read_text() == "keep me"
+
+
+# --------------------------------------------------------------------------- stopping a sweep
+#: A study far longer than the test (minutes when every queued run is waited for).
+_LONG = ["mass=normal(20,2)", "--runs", "20000", "--duration", "60"]
+
+
+def _sweep_process(tmp_path, *extra):
+    """Start a long sweep in its own process group; return it once its study has started."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dmeda_ctrl", "sweep", *_LONG, "--out", str(out), *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=dict(os.environ, MPLBACKEND="Agg"),
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 120
+    while not any(".dmeda-tmp-" in p.name for p in tmp_path.iterdir()):  # the study's staging folder
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            raise AssertionError(f"the sweep did not start: {proc.communicate()}")
+        time.sleep(0.05)
+    time.sleep(1.0)  # the runs are under way
+    return proc, out
+
+
+def _stop(proc, sig, group):
+    start = time.monotonic()
+    if group:
+        os.killpg(proc.pid, sig)
+    else:
+        proc.send_signal(sig)
+    try:
+        out, err = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        raise AssertionError("the sweep did not stop within 60 s") from None
+    return time.monotonic() - start, out, err
+
+
+@pytest.mark.parametrize(
+    "executor, sig, group",
+    [
+        ("process", signal.SIGTERM, True),  # the issue's case: SIGTERM to the process group
+        ("process", signal.SIGINT, False),
+        ("thread", signal.SIGINT, True),  # Ctrl-C in a terminal reaches the whole group
+    ],
+)
+def test_a_sweep_stops_on_a_signal_at_once(tmp_path, executor, sig, group):
+    """Ctrl-C or SIGTERM stops a pooled sweep within a second (5 s here, for a loaded
+    machine) instead of running every queued run; exit 130/143, one line, nothing written."""
+    proc, out = _sweep_process(tmp_path, "--executor", executor, "--workers", "2")
+    took, stdout, err = _stop(proc, sig, group)
+    code, word = (130, "interrupted") if sig == signal.SIGINT else (143, "terminated")
+    assert proc.returncode == code, err
+    assert err.strip() == f"dmeda sweep: {word}" and stdout == ""
+    assert took < 5.0, f"{took:.1f} s to stop"
+    assert list(tmp_path.iterdir()) == [], "a stopped sweep left files"
+
+
+def test_a_dask_sweep_stops_on_a_signal_and_cancels_its_tasks(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with (
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        proc, out = _sweep_process(tmp_path, "--executor", "dask", "--scheduler", cluster.scheduler_address)
+        took, stdout, err = _stop(proc, signal.SIGINT, False)
+        assert proc.returncode == 130 and err.strip() == "dmeda sweep: interrupted", err
+        assert took < 5.0, f"{took:.1f} s to stop"
+        assert list(tmp_path.iterdir()) == []
+        deadline = time.monotonic() + 10
+        while any(client.processing().values()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not any(client.processing().values()), "the cluster still runs the sweep's tasks"

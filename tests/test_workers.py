@@ -74,3 +74,35 @@ def test_plain_pool_workers_outlive_a_killed_parent(tmp_path):
     for pid in left:
         os.kill(pid, signal.SIGKILL)
     assert len(left) == 2
+
+
+def _hold(seconds: float) -> int:
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def test_a_pool_left_on_an_exception_ends_its_workers_at_once():
+    """A plain pool runs every queued task before the block's exception propagates; the
+    watched pool cancels them and ends its busy workers (8 tasks of 30 s, stopped in < 2 s)."""
+    from dmeda_ctrl.workers import process_pool
+
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt), process_pool(2) as pool:
+        pids = {pool.submit(os.getpid).result() for _ in range(8)}
+        futures = [pool.submit(_hold, 30.0) for _ in range(8)]
+        time.sleep(0.3)
+        raise KeyboardInterrupt
+    took = time.monotonic() - start
+    assert took < 2.0, f"{took:.2f} s to leave the block"
+    assert all(f.cancelled() or f.done() for f in futures)
+    assert [p for p in pids if _alive(p)] == [], "a worker outlived its pool"
+
+
+def test_pool_workers_ignore_sigint():
+    """Ctrl-C reaches the whole process group: a worker ignores it (the parent stops the pool)."""
+    from dmeda_ctrl.workers import process_pool
+
+    with process_pool(1) as pool:
+        pid = pool.submit(os.getpid).result()
+        os.kill(pid, signal.SIGINT)
+        assert pool.submit(_hold, 0.0).result() == pid

@@ -81,7 +81,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("serial", "thread", "process", "dask"),
         help="where runs execute",
     )
-    parser.add_argument("--workers", type=int, default=None, help="threads / processes of a local pool")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="threads / processes of a local pool (default 2; at most one per task of 32 runs, "
+        "at most DMEDA_MAX_WORKERS, 64)",
+    )
     parser.add_argument(
         "--scheduler", default=None, metavar="ADDRESS", help="dask.distributed scheduler (--executor dask)"
     )
@@ -145,9 +151,13 @@ def run(args: argparse.Namespace) -> int:
 
     from ..analysis.robustness import parse_distributions, robustness_study, worst_case_search
     from ..analysis.robustness_report import write_study
+    from ..analysis.robustness_tasks import TASK_RUNS, check_executor
+    from ..limits import check_limit
     from ..models.batch import METRIC_NAMES
     from ..models.simulate import check_run
 
+    check_executor(args.executor, args.workers, TASK_RUNS, args.runs)  # before any worker starts
+    check_limit("workers", args.threads, f"--threads {args.threads}")
     check_output_directory(args.out, args.force)
     spec = _spec(args)
     check_run(args.duration, args.dt, "rk4", args.delay)
