@@ -5,9 +5,15 @@ A study varies closed-loop parameters by name (the ``parameters`` layout of
 ``friction_theta``, ``disturbance_x``, …, and the gains) with one distribution each::
 
     mass=normal(20,2)             mean 20, standard deviation 2
+    mass=truncnormal(20,10)       the same normal truncated to the physical bounds of mass
     friction_theta=uniform(1.5,2.5)
     disturbance_x=scale(0.8,1.2)  the nominal value times U(0.8, 1.2)
     kv=loguniform(50,200)
+
+A distribution must stay within its parameter's physical bounds (mass > 0, friction
+levels >= 0, gains > 0: the bounds of the parameter layout, those ``--config`` is checked
+against): ``mass=uniform(-30,-10)`` or ``mass=normal(20,100)`` is refused, not simulated
+and counted as diverged; ``truncnormal`` truncates explicitly, and the summary reports it.
 
 The controllers keep their nominal design (they use the configured robot model); only the
 simulated plant (and any varied gain) changes.  Samples are a Latin hypercube, a scrambled
@@ -54,6 +60,7 @@ __all__ = [
     "Distribution",
     "parse_distribution",
     "parse_distributions",
+    "parameter_bounds",
     "LoopSpec",
     "sample_parameters",
     "RobustnessResult",
@@ -74,7 +81,9 @@ def parse_distributions(specs: Sequence[str], loop: ClosedLoop | None = None) ->
     specs : sequence of str
         The specifications (:mod:`.distributions`).
     loop : ClosedLoop, optional
-        Closed loop whose ``parameters`` layout must contain each name.
+        Closed loop whose ``parameters`` layout must contain each name; each distribution
+        must stay within its parameter's physical bounds (a ``truncnormal`` is truncated
+        to them).
 
     Returns
     -------
@@ -83,24 +92,49 @@ def parse_distributions(specs: Sequence[str], loop: ClosedLoop | None = None) ->
     """
     out = parse_distribution_list(specs)
     if loop is not None:
-        _check_names(loop, out)
+        out = _check_names(loop, out)
     return out
 
 
-def _check_names(loop: ClosedLoop, dists: Mapping[str, Distribution]) -> None:
-    """Every name is a parameter of *loop*, and no ``scale`` multiplies a nominal value of 0
-    (it would vary nothing: every run would get 0)."""
+def _check_names(loop: ClosedLoop, dists: Mapping[str, Distribution]) -> dict[str, Distribution]:
+    """The distributions for *loop*: every name is one of its parameters, no ``scale``
+    multiplies a nominal value of 0 (it would vary nothing: every run would get 0), and each
+    stays within its parameter's physical bounds (:meth:`Distribution.bounded`: a
+    ``truncnormal`` is truncated to them, a distribution leaving them is refused)."""
     valid = list(loop.parameter_names)
+    out: dict[str, Distribution] = {}
     for name, dist in dists.items():
         if name not in valid:
             close = difflib.get_close_matches(name, valid, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise ConfigError(f"unknown parameter {name!r}{hint} valid: {', '.join(valid)}")
-        if dist.kind == "scale" and float(loop.p0[loop.parameters.index(name)]) == 0.0:
+        nominal = float(loop.p0[loop.parameters.index(name)])
+        if dist.kind == "scale" and nominal == 0.0:
             raise ConfigError(
                 f"{name}={dist}: the nominal {name} of this loop is 0, so a scale varies nothing; "
                 "give its values, e.g. uniform(low,high)"
             )
+        sig = loop.parameters.signal(name)
+        out[name] = dist.bounded(name, sig.minimum, sig.maximum, nominal, sig.unit)
+    return out
+
+
+def parameter_bounds(loop: ClosedLoop, names: Sequence[str]) -> dict[str, tuple[float | None, float | None]]:
+    """The physical bounds ``(minimum, maximum)`` of parameters of *loop* (None: unbounded).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop.
+    names : sequence of str
+        Parameter names.
+
+    Returns
+    -------
+    dict
+        Name -> ``(minimum, maximum)``.
+    """
+    return {n: (loop.parameters.signal(n).minimum, loop.parameters.signal(n).maximum) for n in names}
 
 
 _LOOPS: dict[LoopSpec, ClosedLoop] = {}
@@ -177,7 +211,7 @@ def sample_parameters(
         close = difflib.get_close_matches(str(sampling), SAMPLINGS, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise ConfigError(f"unknown sampling {sampling!r}{hint} valid: {', '.join(SAMPLINGS)}")
-    _check_names(loop, distributions)
+    distributions = _check_names(loop, distributions)
     gen = make_rng(rng)
     d = len(distributions)
     if sampling == "lhs":
@@ -251,6 +285,9 @@ class RobustnessResult:
         Result of :func:`worst_case_search`, if run.
     meta : dict
         Duration, dt, executor, wall time, runs per second, ...
+    bounds : dict
+        Name -> physical bounds ``(minimum, maximum)`` of the varied parameters (None:
+        unbounded on that side).
     """
 
     batch: BatchResult
@@ -259,6 +296,7 @@ class RobustnessResult:
     seed: int | None
     worst_case: WorstCase | None = None
     meta: dict[str, Any] = field(default_factory=dict)
+    bounds: dict[str, tuple[float | None, float | None]] = field(default_factory=dict)
 
     def summary(self, metrics: Sequence[str] = METRIC_NAMES) -> dict[str, Any]:
         """Statistics over the runs that did not diverge, and the diverged runs.
@@ -272,7 +310,10 @@ class RobustnessResult:
         -------
         dict
             ``runs``, ``diverged``, ``diverged_share``, ``metrics`` (name -> mean, p50,
-            p95, max, finite count), ``diverged_runs`` (index, parameters, reason).
+            p95, max, finite count), ``diverged_runs`` (index, parameters, reason),
+            ``distributions``, ``parameter_bounds`` (name -> ``[minimum, maximum]``, None:
+            unbounded) and ``truncated`` (name -> ``low``, ``high`` and the kept share of
+            the normal's probability, for each ``truncnormal``).
         """
         b = self.batch
         ok = ~b.diverged
@@ -309,6 +350,12 @@ class RobustnessResult:
             "metrics": stats,
             "diverged_runs": failed,
             "distributions": {k: str(v) for k, v in self.distributions.items()},
+            "parameter_bounds": {k: list(v) for k, v in self.bounds.items()},
+            "truncated": {
+                k: {"low": v.low, "high": v.high, "kept_probability": v.kept_probability()}
+                for k, v in self.distributions.items()
+                if v.kind == "truncnormal"
+            },
             "sampling": self.sampling,
             "seed": self.seed,
             "worst_case": None if self.worst_case is None else self.worst_case.to_dict(),
@@ -366,12 +413,9 @@ def robustness_study(
     RobustnessResult
     """
     loop = spec.build()
-    dists = (
-        dict(distributions)
-        if isinstance(distributions, Mapping)
-        else parse_distributions(distributions, loop)
+    dists = _check_names(
+        loop, distributions if isinstance(distributions, Mapping) else parse_distributions(distributions)
     )
-    _check_names(loop, dists)
     runs = require_int("runs", runs, 1)
     check_limit("batch", runs, f"a sweep of {runs} runs")
     require_positive("duration", duration)
@@ -393,7 +437,7 @@ def robustness_study(
     meta = dict(settings, executor=executor, workers=w if executor in ("thread", "process") else None)
     meta.update(wall_time_s=wall, runs_per_second=runs / wall if wall > 0 else None)
     meta.update(controller=spec.controller, reference=spec.reference, disturbance=spec.disturbance)
-    return RobustnessResult(batch, dists, sampling, seed, None, meta)
+    return RobustnessResult(batch, dists, sampling, seed, None, meta, parameter_bounds(loop, list(dists)))
 
 
 def worst_case_search(
@@ -443,7 +487,7 @@ def worst_case_search(
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise ConfigError(f"unknown metric {metric!r}{hint} valid: {', '.join(METRIC_NAMES)}")
     loop = spec.build()
-    _check_names(loop, distributions)
+    distributions = _check_names(loop, distributions)
     names = list(distributions)
     idx = [loop.parameters.index(n) for n in names]
     box = np.array([distributions[n].bounds(float(loop.p0[i])) for n, i in zip(names, idx)])

@@ -40,7 +40,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from dmeda_ctrl.config import Config, default_config
+from dmeda_ctrl.config import POSITIVE_MINIMUM, Config, ESOGains, KinematicGains, default_config
 from dmeda_ctrl.errors import ModelError
 from dmeda_ctrl.layout import Layout, layout
 from dmeda_ctrl.options import require_finite, require_nonnegative, require_positive
@@ -68,21 +68,21 @@ __all__ = [
     "pade_delay",
 ]
 
-#: Gains of the kinematic law (closed-loop parameters).
+#: Gains of the kinematic law (closed-loop parameters; positive, as a configuration's).
 KINEMATIC_PARAMETERS = layout(
     "kinematic",
     [
-        ("kx", "1/s", "kinematic gain k_x"),
-        ("ky", "1/m2", "kinematic gain k_y"),
-        ("ktheta", "1/m", "kinematic gain k_theta"),
+        ("kx", "1/s", "kinematic gain k_x", KinematicGains().kx, POSITIVE_MINIMUM),
+        ("ky", "1/m2", "kinematic gain k_y", KinematicGains().ky, POSITIVE_MINIMUM),
+        ("ktheta", "1/m", "kinematic gain k_theta", KinematicGains().ktheta, POSITIVE_MINIMUM),
     ],
 )
-#: Gains of the ESO (both channels; closed-loop parameters).
+#: Gains of the ESO (both channels; closed-loop parameters; positive, as a configuration's).
 ESO_PARAMETERS = layout(
     "eso",
     [
-        ("eso_beta1", "1/s", "ESO gain beta1"),
-        ("eso_beta2", "1/s2", "ESO gain beta2"),
+        ("eso_beta1", "1/s", "ESO gain beta1", ESOGains().beta1, POSITIVE_MINIMUM),
+        ("eso_beta2", "1/s2", "ESO gain beta2", ESOGains().beta2, POSITIVE_MINIMUM),
     ],
 )
 KINEMATIC_PARAM_NAMES = KINEMATIC_PARAMETERS.names

@@ -455,6 +455,21 @@ OPTIONS = [
     C("option", "track --unknown-option 1", 2, "unrecognized arguments"),
 ]
 
+# a parameter distribution must stay within the parameter's physical bounds (no impossible
+# sample simulated and counted as "diverged"); a truncation is explicit
+SWEEPS = [
+    C("sweep", "sweep mass=uniform(-30,-10) --out o", 2, "[-30, -10], outside the physical range of mass"),
+    C("sweep", "sweep inertia=uniform(-1,-0.5) --out o", 2, "outside the physical range of inertia, [1e-09"),
+    C("sweep", "sweep mass=normal(20,100) --out o", 2, "use truncnormal(20,100) to truncate it there"),
+    C("sweep", "sweep mass=normal(20,3) --out o", 2, "reaches [-1.1, 41.1] (mean ± 7.03 std)"),
+    C("sweep", "sweep mass=truncnormal(-20,1) --out o", 2, "keeps 2.8e-89 of the normal's probability"),
+    C("sweep", "sweep friction_theta=scale(-1,1) --out o", 2, "outside the physical range of friction_theta"),
+    C("sweep", "sweep kx=uniform(0,5) --out o", 2, "outside the physical range of kx"),
+    C("sweep", "sweep mass=truncnormal(20,2,-5,30) --out o", 2, "the truncation leaves the physical range"),
+    C("sweep", "sweep mass=truncnormal(20,2,5) --out o", 2, "truncnormal takes 2 or 4 arguments"),
+    C("sweep", "sweep mass=uniform(10,30,40) --out o", 2, "uniform takes 2 arguments"),
+]
+
 # every numeric option of every command, with values it must refuse (message names the option)
 _PLAN = "plan {h}/lak105d.map --start 1,1 --goal 2,2"
 _NUMERIC: list[tuple[str, str, tuple[str, ...]]] = [
@@ -500,7 +515,9 @@ NUMERIC = [
     for value in values
 ]
 
-CLI_CASES: list[Case] = OUTPUT_FOLDERS + OUTPUT_FILES + LIMITS + MAPS + FILES + SCENARIOS + OPTIONS + NUMERIC
+CLI_CASES: list[Case] = (
+    OUTPUT_FOLDERS + OUTPUT_FILES + LIMITS + MAPS + FILES + SCENARIOS + OPTIONS + NUMERIC + SWEEPS
+)
 
 _TEMP = re.compile(r"\.dmeda-(tmp|old)-")
 

@@ -38,6 +38,11 @@ SPECS = ["mass=normal(20,2)", "friction_theta=uniform(1.5,2.5)", "disturbance_x=
         ("mass=normal(20,abc)", "must be numbers"),
         ("mass", "must look like NAME=KIND"),
         ("mass=normal(20,inf)", "std must be finite"),
+        ("mass=truncnormal(20,2,5)", "truncnormal takes 2 or 4 arguments"),
+        ("mass=truncnormal(20,2,5,1)", r"truncnormal: low must be < high, got \(5, 1\)"),
+        ("mass=truncnormal(20,2,nan,1)", "truncnormal: low must be < high"),
+        ("mass=truncnormal(20,0)", "truncnormal: std must be > 0"),
+        ("mass=uniform(1,2,3)", "uniform takes 2 arguments"),
     ],
 )
 def test_bad_distributions_are_one_line_errors(text, match):
@@ -242,3 +247,91 @@ def test_a_thread_study_stops_its_running_tasks_when_one_fails(monkeypatch):
             workers=2, task_runs=2,
         )  # fmt: skip
     assert time.monotonic() - start < 3.0
+
+
+@pytest.mark.parametrize(
+    "spec, match",
+    [
+        (
+            "mass=uniform(-30,-10)",
+            r"mass=uniform\(-30, -10\) gives values in \[-30, -10\], outside the physical range of mass, \[1e-09, inf\) kg$",
+        ),
+        ("inertia=uniform(-1,-0.5)", "outside the physical range of inertia"),
+        ("mass=uniform(0,1)", r"\[0, 1\], outside"),  # the bound is > 0
+        ("mass=scale(-1,2)", r"gives values in \[-20, 40\]"),  # nominal 20
+        ("friction_x=uniform(-1,1)", r"friction_x, \[0, inf\) N$"),
+        ("ky=loguniform(1e-12,1)", "outside the physical range of ky"),
+        ("eso_beta1=uniform(-5,5)", "outside the physical range of eso_beta1"),
+        (
+            "mass=normal(20,100)",
+            r"reaches \[-683, 723\] \(mean ± 7.03 std\), outside the physical range of mass, "
+            r"\[1e-09, inf\) kg; use truncnormal\(20,100\)",
+        ),
+        ("mass=normal(20,3)", r"reaches \[-1.1, 41.1\]"),  # 7.03 std below 20 is < 0
+        ("mass=truncnormal(20,2,-5,30)", "the truncation leaves the physical range of mass"),
+        ("mass=truncnormal(-20,1)", r"keeps 2.8e-89 of the normal's probability \(less than 0.01\)"),
+    ],
+)
+def test_a_distribution_leaving_the_physical_bounds_is_refused(spec, match):
+    """The bounds are the parameter layout's (those a configuration is checked against); an
+    impossible sample is never simulated and counted as "diverged"."""
+    spec_loop = LoopSpec(reference="line")
+    with pytest.raises(ConfigError, match=match):
+        parse_distributions([spec], spec_loop.build())
+    dists = parse_distributions([spec]) if "truncnormal(20,2,-5" not in spec else None
+    if dists is not None:  # the library entries check them too
+        with pytest.raises(ConfigError, match="physical range|probability"):
+            sample_parameters(spec_loop.build(), dists, 4, "lhs", 0)
+        with pytest.raises(ConfigError, match="physical range|probability"):
+            robustness_study(spec_loop, dists, runs=2, duration=0.1)
+        with pytest.raises(ConfigError, match="physical range|probability"):
+            worst_case_search(spec_loop, dists, evaluations=2, duration=0.1)
+
+
+def test_a_normal_within_the_bounds_at_its_reach_is_taken():
+    """mass=normal(20,2) reaches 20 ± 7.03·2 = [5.93, 34.07] kg: within mass > 0, so taken; its
+    reach is exactly that of its quantiles (the design points stop 1e-12 from 0 and 1)."""
+    from scipy.special import ndtri
+
+    from dmeda_ctrl.analysis.distributions import NORMAL_REACH, U_MARGIN
+
+    assert NORMAL_REACH == float(ndtri(1.0 - U_MARGIN)) >= float(-ndtri(U_MARGIN))
+    d = Distribution("normal", 20.0, 2.0)
+    lo, hi = d.support(20.0)
+    ends = d.values(np.array([0.0, 1.0]), 20.0)
+    assert lo <= ends[0] < lo + 1e-4 and ends[1] == pytest.approx(hi, abs=1e-12)
+    loop = LoopSpec(reference="line").build()
+    assert parse_distributions(["mass=normal(20,2)"], loop)["mass"] == d
+
+
+def test_unbounded_parameters_take_any_distribution():
+    loop = LoopSpec(reference="line").build()
+    dists = parse_distributions(["disturbance_x=normal(5,100)", "com_offset=uniform(-0.1,0.1)"], loop)
+    assert dists["disturbance_x"] == Distribution("normal", 5.0, 100.0)
+    assert loop.parameters.signal("disturbance_x").minimum is None
+
+
+def test_truncnormal_is_truncated_to_the_bounds_and_reported():
+    """truncnormal(20,100) on mass is the normal conditioned on mass > 1e-9: every sample is
+    positive, the kept probability is Φ(0.2) and the sample mean is the closed form
+    μ + σ φ(α)/(1 − Φ(α)), α = (1e-9 − μ)/σ (2048 LHS samples: σ_trunc/√n ≈ 1.4, tolerance 5)."""
+    from scipy.stats import norm
+
+    loop = LoopSpec(reference="line").build()
+    d = parse_distributions(["mass=truncnormal(20,100)"], loop)["mass"]
+    assert (d.low, d.high) == (1e-9, math.inf) and str(d) == "truncnormal(20, 100, 1e-09, inf)"
+    assert d.kept_probability() == pytest.approx(norm.cdf(0.2), rel=1e-9)
+    mass = sample_parameters(loop, {"mass": d}, 2048, "lhs", 1)[:, loop.parameters.index("mass")]
+    alpha = (1e-9 - 20.0) / 100.0
+    mean = 20.0 + 100.0 * norm.pdf(alpha) / (1.0 - norm.cdf(alpha))
+    assert mass.min() >= 1e-9 and abs(mass.mean() - mean) < 5.0
+    explicit = parse_distributions(["mass=truncnormal(20,2,18,21)"], loop)["mass"]
+    m = sample_parameters(loop, {"mass": explicit}, 256, "lhs", 1)[:, loop.parameters.index("mass")]
+    assert m.min() >= 18.0 and m.max() <= 21.0 and explicit.bounds(20.0) == (18.0, 21.0)
+    res = robustness_study(LoopSpec(reference="line"), ["mass=truncnormal(20,10)"], runs=4, duration=0.5)
+    s = res.summary()
+    assert s["distributions"]["mass"] == "truncnormal(20, 10, 1e-09, inf)"
+    assert s["parameter_bounds"] == {"mass": [1e-9, None]}
+    assert s["truncated"]["mass"]["kept_probability"] == pytest.approx(norm.cdf(2.0), rel=1e-9)
+    assert not res.batch.diverged.any()
+    json.dumps(s, default=str)

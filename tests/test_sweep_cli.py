@@ -37,6 +37,18 @@ def test_sweep_writes_its_folder_and_one_json_object(cli, tmp_path):
     assert "4 runs, 0 diverged" in forced.stdout
 
 
+def test_a_truncated_distribution_is_reported(cli, tmp_path):
+    out = tmp_path / "sweep"
+    proc = cli("sweep", "mass=truncnormal(20,100)", "--runs", "2", "--duration", "1", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert (
+        "mass: truncnormal(20, 100, 1e-09, inf), truncated to [1e-09, inf] (keeps 57.9 % of the normal)"
+        in proc.stdout
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["truncated"]["mass"]["low"] == 1e-9 and summary["parameter_bounds"]["mass"] == [1e-9, None]
+
+
 def test_sweep_bad_input_exits_2_with_one_line(cli, tmp_path):
     cases = [
         (["mass=nromal(20,2)"], "did you mean 'normal'"),
@@ -46,6 +58,8 @@ def test_sweep_bad_input_exits_2_with_one_line(cli, tmp_path):
         (["mass=normal(20,2)", "--runs", "0"], "--runs must be >= 1"),
         (["mass=normal(20,2)", "--dt", "5"], "must be smaller than the duration"),
         (["mass=normal(20,2)", "--executor", "dask"], "needs --scheduler"),
+        (["mass=uniform(-30,-10)"], "outside the physical range of mass"),
+        (["mass=normal(20,100)"], "use truncnormal(20,100)"),
     ]
     for args, message in cases:
         proc = cli("sweep", *args, "--duration", "1", "--out", str(tmp_path / "x"))

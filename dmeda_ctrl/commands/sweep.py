@@ -29,7 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         metavar="NAME=DIST",
         help="parameter distributions by closed-loop parameter name: normal(mean,std), "
-        "uniform(low,high), scale(low,high) (factor on the nominal), loguniform(low,high)",
+        "truncnormal(mean,std[,low,high]) (truncated to the parameter's physical bounds, or to "
+        "[low,high] within them), uniform(low,high), scale(low,high) (factor on the nominal), "
+        "loguniform(low,high); a distribution leaving the physical bounds (mass > 0, ...) is refused",
     )
     parser.add_argument(
         "--out",
@@ -129,6 +131,11 @@ def _text(payload: dict) -> str:
     lines = [
         f"{s['runs']} runs, {s['diverged']} diverged ({100 * s['diverged_share']:.1f} %); {payload['out']}"
     ]
+    for name, cut in s.get("truncated", {}).items():
+        lines.append(
+            f"{name}: {s['distributions'][name]}, truncated to [{cut['low']:g}, {cut['high']:g}] "
+            f"(keeps {100 * cut['kept_probability']:.3g} % of the normal)"
+        )
     for name in ("position_error_max", "steady_position_error_max", payload["metric"]):
         st = s["metrics"].get(name)
         if st and st["n"]:
