@@ -46,6 +46,7 @@ from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.models.batch import METRIC_NAMES, BatchResult, simulate_batch
 from dmeda_ctrl.models.closed_loop import ClosedLoop, ClosedLoopOptions, closed_loop
+from dmeda_ctrl.models.reference import reference_from_spec
 from dmeda_ctrl.optim import minimize
 from dmeda_ctrl.options import require_int, require_positive
 from dmeda_ctrl.rng import make_rng
@@ -137,6 +138,13 @@ def parameter_bounds(loop: ClosedLoop, names: Sequence[str]) -> dict[str, tuple[
     return {n: (loop.parameters.signal(n).minimum, loop.parameters.signal(n).maximum) for n in names}
 
 
+def _check_span(spec: LoopSpec, duration: float) -> None:
+    if spec.reference_span is not None and duration > spec.reference_span:
+        raise ConfigError(
+            f"runs of {duration:g} s exceed the loop's reference_span of {spec.reference_span:g} s"
+        )
+
+
 _LOOPS: dict[LoopSpec, ClosedLoop] = {}
 _LOOPS_LOCK = threading.Lock()
 
@@ -157,6 +165,10 @@ class LoopSpec:
         ``"none"``, ``"constant"`` or ``"square"``.
     options : ClosedLoopOptions
         Torque limit, delay, noise, ...
+    reference_span : float, optional
+        Seconds of a file reference the runs need: only those samples are interpolated
+        (:func:`~dmeda_ctrl.models.reference.load_reference`); a study may not run longer.
+        Default: the whole file.
     """
 
     config: Config = field(default_factory=default_config)
@@ -164,6 +176,7 @@ class LoopSpec:
     controller: str = "dme-da"
     disturbance: str = "constant"
     options: ClosedLoopOptions = field(default_factory=ClosedLoopOptions)
+    reference_span: float | None = None
 
     def build(self) -> ClosedLoop:
         """The closed loop (built once per process and spec).
@@ -175,7 +188,10 @@ class LoopSpec:
         with _LOOPS_LOCK:
             loop = _LOOPS.get(self)
         if loop is None:
-            loop = closed_loop(self.config, self.reference, self.disturbance, self.controller, self.options)
+            ref = self.reference
+            if self.reference_span is not None:
+                ref = reference_from_spec(self.reference, span=self.reference_span)
+            loop = closed_loop(self.config, ref, self.disturbance, self.controller, self.options)
             with _LOOPS_LOCK:
                 _LOOPS[self] = loop
         return loop
@@ -419,6 +435,7 @@ def robustness_study(
     runs = require_int("runs", runs, 1)
     check_limit("batch", runs, f"a sweep of {runs} runs")
     require_positive("duration", duration)
+    _check_span(spec, duration)
     w, size = check_executor(executor, workers, task_runs, runs)
     check_limit("workers", require_int("threads", threads, 1), f"{threads} threads per task")
     gen = make_rng(seed)
@@ -486,6 +503,7 @@ def worst_case_search(
         close = difflib.get_close_matches(metric, METRIC_NAMES, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise ConfigError(f"unknown metric {metric!r}{hint} valid: {', '.join(METRIC_NAMES)}")
+    _check_span(spec, duration)
     loop = spec.build()
     distributions = _check_names(loop, distributions)
     names = list(distributions)

@@ -92,18 +92,45 @@ def suggest(key: str, valid: Sequence[str]) -> str:
 def _as_series(key: str, values: Any) -> np.ndarray:
     if isinstance(values, (str, bytes)) or not isinstance(values, (Sequence, np.ndarray)):
         raise ReferenceFileError(f"reference field {key!r} must be an array of numbers")
+    fast = _numeric_array(values)
+    if fast is not None:
+        bad = np.flatnonzero(~np.isfinite(fast))
+        if not bad.size:
+            return fast
+        i = int(bad[0])
+        raise ReferenceFileError(f"reference field {key!r}[{i}] is not finite: {values[i]!r}")
     out = np.empty(len(values))
     for i, val in enumerate(values):
         if isinstance(val, bool) or val is None:
             raise ReferenceFileError(f"reference field {key!r}[{i}] is not a finite number: {val!r}")
         try:
             out[i] = float(val)
+        except OverflowError:  # an integer beyond the float range
+            raise ReferenceFileError(
+                f"reference field {key!r}[{i}] is not a finite number: {val!r}"
+            ) from None
         except (TypeError, ValueError):
             # float()'s own message repeats the value; the cause adds nothing to this one
             raise ReferenceFileError(f"reference field {key!r}[{i}] is not a number: {val!r}") from None
         if not math.isfinite(out[i]):
             raise ReferenceFileError(f"reference field {key!r}[{i}] is not finite: {val!r}")
     return out
+
+
+def _numeric_array(values: Any) -> np.ndarray | None:
+    """*values* as floats when every entry is a plain int or float (or a numeric array), in
+    vectorised time; None otherwise (bools, None, strings...: the per-entry check names the
+    first bad entry)."""
+    if isinstance(values, np.ndarray):
+        if values.dtype.kind in "iuf" and values.ndim == 1:
+            return values.astype(float)
+        return None
+    if not set(map(type, values)) <= {float, int}:
+        return None
+    try:
+        return np.asarray(values, dtype=float)
+    except (OverflowError, ValueError):  # an int beyond float range: the loop reports it
+        return None
 
 
 def _check_series(series: Mapping[str, np.ndarray]) -> None:
@@ -184,6 +211,31 @@ class ReferenceTable:
         ndarray
         """
         return np.column_stack([getattr(self, k) for k in SERIES_KEYS[1:]])
+
+    def window(self, start: float, end: float) -> ReferenceTable:
+        """The samples needed to interpolate the table on ``[start, end]``.
+
+        The last sample at or before *start* and the first at or after *end* are kept, so
+        the linear interpolation inside ``[start, end]`` is that of the whole table; the
+        accelerations are kept as computed on the whole table.
+
+        Parameters
+        ----------
+        start, end : float
+            The time span [s] (``start < end``).
+
+        Returns
+        -------
+        ReferenceTable
+            At least 2 samples; the table itself when the span covers it.
+        """
+        t, n = self.t, self.t.size
+        i0 = min(max(0, int(np.searchsorted(t, start, side="right")) - 1), n - 2)
+        i1 = max(min(n - 1, int(np.searchsorted(t, end, side="left"))), i0 + 1)
+        if i0 == 0 and i1 == n - 1:
+            return self
+        part = {k: v[i0 : i1 + 1] for k, v in self.series().items()}
+        return ReferenceTable(**part, meta=self.meta, name=self.name)  # type: ignore[arg-type]
 
     def series(self) -> dict[str, np.ndarray]:
         """The series by file key (``t``, ``x``, ... ``domega``).

@@ -64,9 +64,13 @@ __all__ = [
     "load_reference",
     "save_reference",
     "reference_from_spec",
+    "needed_window",
+    "SPAN_MARGIN",
 ]
 
 _METHODS = ("interpolant", "pw_lin")
+#: Margin of :func:`needed_window` past a simulated span: (relative, absolute [s]).
+SPAN_MARGIN = (0.1, 1.0)
 #: Entries that hold their end values outside a table's time span (the pose); the others
 #: (velocities, accelerations) are 0 there.
 _HELD = ("x_r", "y_r", "theta_r")
@@ -384,7 +388,31 @@ def reference_from_table(
     )
 
 
-def load_reference(path: str | os.PathLike[str], method: str = "interpolant") -> Reference:
+def needed_window(t0: float, span: float) -> tuple[float, float]:
+    """The time window of a table a run of *span* seconds from *t0* interpolates.
+
+    The span plus :data:`SPAN_MARGIN` (a last fixed step that ends past the span, an
+    adaptive integrator stepping beyond its output time see the table's own values).
+
+    Parameters
+    ----------
+    t0 : float
+        Start of the run [s].
+    span : float
+        Simulated time [s].
+
+    Returns
+    -------
+    tuple of float
+    """
+    span = require_positive("span", span)
+    rel, absolute = SPAN_MARGIN
+    return t0, t0 + span * (1.0 + rel) + absolute
+
+
+def load_reference(
+    path: str | os.PathLike[str], method: str = "interpolant", span: float | None = None
+) -> Reference:
     """Read a reference-trajectory JSON file (validated, see :mod:`dmeda_ctrl.reference_table`).
 
     Parameters
@@ -393,6 +421,10 @@ def load_reference(path: str | os.PathLike[str], method: str = "interpolant") ->
         The file.
     method : {"interpolant", "pw_lin"}
         See :func:`table_reference`.
+    span : float, optional
+        Seconds from the reference's start a simulation needs: only the samples of that
+        window (:func:`needed_window`) are interpolated, so a short run on a long file
+        builds (and compiles) a table of its own length.  Default: the whole file.
 
     Returns
     -------
@@ -403,7 +435,10 @@ def load_reference(path: str | os.PathLike[str], method: str = "interpolant") ->
     ReferenceFileError
         Unreadable file, malformed JSON, unknown/missing fields, bad samples.
     """
-    return reference_from_table(ReferenceTable.load(path), method=method)
+    table = ReferenceTable.load(path)
+    if span is not None:
+        table = table.window(*needed_window(table.t0, span))
+    return reference_from_table(table, method=method)
 
 
 def save_reference(
@@ -440,7 +475,7 @@ def save_reference(
     return table.save(path)
 
 
-def reference_from_spec(spec: str, method: str = "interpolant") -> Reference:
+def reference_from_spec(spec: str, method: str = "interpolant", span: float | None = None) -> Reference:
     """Map a CLI string to a reference: ``"line"``, ``"circle"`` or a ``.json`` file path.
 
     ``"line"`` is :func:`line_reference` and ``"circle"`` :func:`circle_reference` with
@@ -452,6 +487,8 @@ def reference_from_spec(spec: str, method: str = "interpolant") -> Reference:
         ``"line"``, ``"circle"`` or a path.
     method : {"interpolant", "pw_lin"}
         Interpolation of a file's samples.
+    span : float, optional
+        Seconds of a file's reference a simulation needs (:func:`load_reference`).
 
     Returns
     -------
@@ -468,7 +505,7 @@ def reference_from_spec(spec: str, method: str = "interpolant") -> Reference:
     if spec == "circle":
         return circle_reference()
     if spec.lower().endswith(".json") or os.path.exists(spec):
-        return load_reference(spec, method=method)
+        return load_reference(spec, method=method, span=span)
     raise ReferenceFileError(
         f"unknown reference {spec!r}{suggest(spec, ('line', 'circle'))} "
         "(expected 'line', 'circle' or a path to a .json reference file)"

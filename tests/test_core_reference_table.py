@@ -72,6 +72,9 @@ def test_construction_unwraps_theta_freezes_arrays_and_orders_columns():
         ({"theta": "abc"}, "reference field 'theta' must be an array of numbers"),
         ({"dv": [0.0, None, 1.0]}, r"reference field 'dv'\[1\] is not a finite number: None"),
         ({"meta": [1, 2]}, "reference field 'meta' must be an object"),
+        ({"x": [0.0, 1.0, float("inf")]}, r"reference field 'x'\[2\] is not finite: inf$"),
+        ({"x": [0, 10**400, 1]}, r"reference field 'x'\[1\] is not a finite number"),  # beyond floats
+        ({"x": np.array([0.0, np.nan, 1.0])}, r"reference field 'x'\[1\] is not finite"),
     ],
 )
 def test_bad_samples(kwargs, message):
@@ -127,3 +130,41 @@ def test_files(tmp_path):
 def test_suggest():
     assert suggest("omegaa", ("omega", "theta")) == "; did you mean 'omega'?"
     assert suggest("zzz", ("omega",)) == ""
+
+
+def test_samples_of_ints_floats_and_arrays_are_read_alike():
+    """The vectorised path (plain ints and floats, numeric arrays) gives the per-entry path's
+    numbers: a mix with one numpy scalar takes the per-entry path."""
+    plain = ReferenceTable([0, 1, 2.5], [0, 1, 2], [0.0] * 3, [0.0] * 3, [1, 1, 1], [0, 0, 0])
+    mixed = ReferenceTable([0, 1, np.float64(2.5)], [0, 1, 2], [0.0] * 3, [0.0] * 3, [1, 1, 1], [0, 0, 0])
+    arrays = ReferenceTable(
+        np.array([0, 1, 2.5]), np.arange(3), np.zeros(3), np.zeros(3), np.ones(3, dtype=np.int32), np.zeros(3)
+    )
+    for other in (mixed, arrays):
+        for key in SERIES_KEYS:
+            np.testing.assert_array_equal(getattr(other, key), getattr(plain, key))
+            assert getattr(other, key).dtype == np.float64
+
+
+def test_a_window_holds_the_samples_a_span_interpolates():
+    """Only the samples bracketing [start, end] are kept (the interpolation inside is the whole
+    table's, exactly); the accelerations are those of the whole table, not recomputed at the
+    window's edges; at least 2 samples; a window covering the table is the table."""
+    t = np.linspace(0.0, 100.0, 1001)  # 0.1 s apart
+    table = ReferenceTable(
+        t, np.sin(t), np.cos(t), 0.3 * t, 1 + np.sin(t) ** 2, np.cos(t), meta={"a": 1}, name="n"
+    )
+    win = table.window(10.05, 12.0)
+    np.testing.assert_array_equal(win.t, t[100:121])  # 10.0 (before 10.05) .. 12.0 (exactly)
+    assert win.t[0] <= 10.05 and win.t[-1] >= 12.0 and win.meta == {"a": 1} and win.name == "n"
+    for key in SERIES_KEYS:
+        np.testing.assert_array_equal(getattr(win, key), getattr(table, key)[100:121], err_msg=key)
+    inside = np.linspace(10.05, 12.0, 57)
+    for key in SERIES_KEYS[1:]:
+        np.testing.assert_array_equal(
+            np.interp(inside, win.t, getattr(win, key)), np.interp(inside, t, getattr(table, key))
+        )
+    assert table.window(-5.0, 200.0) is table and table.window(0.0, 100.0) is table
+    np.testing.assert_array_equal(table.window(150.0, 160.0).t, t[-2:])  # past the end: the last two
+    np.testing.assert_array_equal(table.window(-9.0, -1.0).t, t[:2])
+    np.testing.assert_array_equal(table.window(3.0, 3.0).t, t[30:32])

@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from dmeda_ctrl.errors import ReferenceFileError
+from dmeda_ctrl.errors import ConfigError, ReferenceFileError
 from dmeda_ctrl.models.reference import (
     REFERENCE_NAMES,
     Reference,
@@ -255,3 +255,31 @@ def test_reference_rejects_wrong_function():
         Reference(function=ca.Function("r", [t], [ca.vertcat(t, t)]), name="bad")
     with pytest.raises(ReferenceFileError, match="duration must be > 0"):
         Reference(function=line_reference().function, name="x", duration=0.0)
+
+
+def test_a_file_reference_for_a_short_run_interpolates_only_its_window(tmp_path):
+    """A 2 s run on a 200 s file of 200 001 samples builds a table of the run's window (2 s
+    plus the 10 % + 1 s margin: 3 201 samples), whose values on the run's span are the whole
+    file's bitwise; the cost follows the simulated span, not the file."""
+    from dmeda_ctrl.models.reference import SPAN_MARGIN, needed_window
+
+    t = np.arange(200_001) * 1e-3
+    path = tmp_path / "long.json"
+    path.write_text(
+        json.dumps(
+            {"t": t.tolist(), "x": (0.5 * t).tolist(), "y": np.sin(t).tolist(), "theta": (0.1 * t).tolist(),
+             "v": (0.5 + 0.1 * np.cos(t)).tolist(), "omega": np.full(t.size, 0.1).tolist()}
+        )
+    )  # fmt: skip
+    full = load_reference(path)
+    short = load_reference(path, span=2.0)
+    assert needed_window(0.0, 2.0) == (0.0, 2.0 * (1 + SPAN_MARGIN[0]) + SPAN_MARGIN[1])
+    assert short.table.t.size == 3201 and short.table.t[-1] == pytest.approx(3.2)
+    assert full.table.t.size == 200_001 and short.duration == pytest.approx(3.2)
+    times = np.linspace(0.0, 3.2, 777)
+    np.testing.assert_array_equal(short.sample(times), full.sample(times))
+    assert reference_from_spec(str(path), span=2.0).table.t.size == 3201
+    assert load_reference(path, span=1e6).table is not None  # a span past the file: all of it
+    assert load_reference(path, span=1e6).table.t.size == 200_001
+    with pytest.raises(ConfigError, match="span must be > 0"):
+        load_reference(path, span=0.0)

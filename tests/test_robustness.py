@@ -335,3 +335,19 @@ def test_truncnormal_is_truncated_to_the_bounds_and_reported():
     assert s["truncated"]["mass"]["kept_probability"] == pytest.approx(norm.cdf(2.0), rel=1e-9)
     assert not res.batch.diverged.any()
     json.dumps(s, default=str)
+
+
+def test_a_sweep_on_a_long_reference_file_builds_only_its_window(tmp_path):
+    """The sweep's spec carries the runs' span: a 1 s study on a 100 s file interpolates the
+    window of 1 s plus the margin (2.1 s: 211 samples at 10 ms), and refuses longer runs."""
+    from dmeda_ctrl.reference_table import ReferenceTable
+
+    t = np.arange(10_001) * 1e-2
+    ReferenceTable(t, 0.5 * t, 0 * t, 0 * t, 0.5 + 0 * t, 0 * t).save(tmp_path / "line.json")
+    spec = LoopSpec(reference=str(tmp_path / "line.json"), reference_span=1.0)
+    assert spec.build().reference.table.t.size == 211
+    assert LoopSpec(reference=str(tmp_path / "line.json")).build().reference.table.t.size == 10_001
+    res = robustness_study(spec, ["mass=uniform(18,22)"], runs=2, duration=1.0)
+    assert not res.batch.diverged.any()
+    with pytest.raises(ConfigError, match="runs of 2 s exceed the loop's reference_span of 1 s"):
+        robustness_study(spec, ["mass=uniform(18,22)"], runs=2, duration=2.0)

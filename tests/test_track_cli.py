@@ -211,3 +211,24 @@ def test_track_bad_config_file_exits_2(cli, tmp_path):
     cfg.write_text("[eso]\nbeta1 = nan\nbeta2 = 1.0\n")
     proc = cli("track", "--config", str(cfg), "--duration", "1")
     assert proc.returncode == 2 and "beta1 must be finite" in proc.stderr
+
+
+def test_a_short_run_on_a_long_reference_file_tracks_its_window(cli, tmp_path):
+    """``--duration 2`` on a 20 s file of 2e4 samples (the whole file was interpolated and
+    compiled before: seconds per 1e4 samples) gives, bitwise, the metrics of the same run on
+    a file of the run's window only (same samples, accelerations included)."""
+    from dmeda_ctrl.reference_table import ReferenceTable
+
+    t = np.arange(20_001) * 1e-3
+    table = ReferenceTable(t, 0.5 * t, 0.2 * np.sin(t), 0.2 * np.cos(t), 0.5 + 0.0 * t, -0.2 * np.sin(t))
+    table.save(tmp_path / "long.json")
+    table.window(0.0, 3.2).save(tmp_path / "window.json")  # models.reference.needed_window(0, 2)
+    runs = [
+        cli("track", "--reference", str(tmp_path / name), "--duration", "2", "--dt", "2e-3", "--json")
+        for name in ("long.json", "window.json")
+    ]
+    for proc in runs:
+        assert proc.returncode == 0, proc.stderr
+    long, window = (json.loads(p.stdout) for p in runs)
+    for key in KEYS:
+        assert long[key] == window[key], key

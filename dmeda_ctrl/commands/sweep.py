@@ -123,7 +123,14 @@ def _spec(args: argparse.Namespace):
     from ..models.closed_loop import ClosedLoopOptions
 
     options = ClosedLoopOptions(torque_limit=args.torque_limit, delay=args.delay, noise=args.noise)
-    return LoopSpec(config_from_args(args), args.reference, args.controller, args.disturbance, options)
+    return LoopSpec(
+        config_from_args(args),
+        args.reference,
+        args.controller,
+        args.disturbance,
+        options,
+        reference_span=args.duration,  # a file reference: only the samples the runs need
+    )
 
 
 def _text(payload: dict) -> str:

@@ -255,7 +255,7 @@ def _problem(args: argparse.Namespace):
     from ..models.reference import reference_from_spec
 
     config = _config(args)
-    reference = reference_from_spec(args.reference)
+    reference = reference_from_spec(args.reference, span=args.duration)  # only the samples the run needs
     duration = args.duration
     if duration is None:
         duration = reference.duration if reference.duration else _DEFAULT_DURATION
