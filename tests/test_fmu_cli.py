@@ -67,6 +67,39 @@ def test_cosim_json_and_compare(cli):
     assert res["position_error_max"] == pytest.approx(native.metrics.position_error_max, abs=1e-9)
 
 
+def test_cosim_timeout_stops_the_run_with_exit_1_and_writes_nothing(cli, tmp_path):
+    csv = tmp_path / "run.csv"
+    proc = cli(
+        "fmu", "cosim", str(cache.plant_fmu(3)), "--duration", "5", "--timeout", "1e-6", "--csv", str(csv)
+    )
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert (
+        len(lines) == 1
+        and "exceeded its wall-time limit of 1e-06 s" in lines[0]
+        and "(--timeout)" in lines[0]
+    )
+    assert not csv.exists() and proc.stdout == ""
+
+
+def test_cosim_tolerance_reaches_cvode(cli):
+    """--tolerance was dropped in plant mode (0.5 and 1e-12 gave the same numbers): a loose
+    tolerance now moves the result, a tight one agrees with RK4 at h = 1 ms (to 1e-3
+    relative; they differ by about 1e-5 relative)."""
+    plant = str(cache.plant_fmu(3))
+
+    def error_max(*extra):
+        proc = cli("fmu", "cosim", plant, "--duration", "1", *extra, "--json")
+        assert proc.returncode == 0, proc.stderr
+        return json.loads(proc.stdout)["position_error_max"]
+
+    rk4 = error_max()
+    tight = error_max("--solver", "cvode", "--tolerance", "1e-10")
+    loose = error_max("--solver", "cvode", "--tolerance", "0.5")
+    assert tight == pytest.approx(rk4, rel=1e-3)
+    assert abs(loose - tight) > 1e-3 * tight
+
+
 def test_cosim_with_name_mapping(cli):
     args = [a for k, v in cache.PYTHONFMU_MAPPING.items() for a in ("--map", f"{k}={v}")]
     proc = cli("fmu", "cosim", str(cache.pythonfmu_plant()), "--duration", "0.5", *args, "--json")
@@ -88,10 +121,35 @@ def test_cosim_with_name_mapping(cli):
         (["fmu", "simulate", "PLANT", "--set", "speed=1"], "no variable named 'speed'"),
         (["fmu", "simulate", "PLANT", "--step", "-1"], "step must be a positive"),
         (["fmu", "export", "--kind", "gizmo", "--out", "x.fmu"], "invalid choice"),
+        # plant-mode co-simulation options are applied, or refused when the run would ignore them
+        (
+            ["fmu", "cosim", "PLANT", "--me-step", "0"],
+            "argument --me-step: expected finite number > 0, got '0'",
+        ),
+        (["fmu", "cosim", "PLANT", "--tolerance", "0"], "argument --tolerance: expected finite number > 0"),
+        (["fmu", "cosim", "PLANT", "--timeout", "-1"], "argument --timeout: expected finite number >= 0"),
+        (
+            ["fmu", "simulate", "PLANT", "--tolerance", "0"],
+            "argument --tolerance: expected finite number > 0",
+        ),
+        (["fmu", "cosim", "PLANT", "--tolerance", "1e-3"], "relative tolerance: it goes with --solver cvode"),
+        (
+            ["fmu", "cosim", "PLANT", "--me-step", "0.01"],
+            "--me-step 0.01 s must not exceed the communication",
+        ),
+        (
+            ["fmu", "cosim", "PLANT", "--solver", "cvode", "--coupling", "stage"],
+            "--solver applies to --coupling zoh",
+        ),
+        (
+            ["fmu", "cosim", "PLANT_CS", "--solver", "cvode", "--tolerance", "1e-8"],
+            "--solver, --tolerance apply to a Model Exchange plant; ",
+        ),
     ],
 )
 def test_bad_input_is_one_line_exit_2(cli, tmp_path, argv, message):
     argv = [str(cache.plant_fmu(3)) if a == "PLANT" else a for a in argv]
+    argv = [str(cache.plant_fmu(2)) if a == "PLANT_CS" else a for a in argv]
     argv = [str(tmp_path / a) if a.endswith((".fmu", ".zip")) and "/" not in a else a for a in argv]
     proc = cli(*argv)
     assert proc.returncode == 2

@@ -508,6 +508,10 @@ _NUMERIC: list[tuple[str, str, tuple[str, ...]]] = [
     ("bench table1 --out o", "--seed", ("-1", "abc")),
     ("bench table1 --out o", "--runs", ("0", "-1", "1.5", "abc")),
     ("bench table1 --out o", "--workers", ("0", "-1", "abc")),
+    ("fmu cosim x.fmu", "--me-step", ("0", "-1e-3", "nan", "inf", "abc")),
+    ("fmu cosim x.fmu", "--tolerance", ("0", "-1", "nan", "abc")),
+    ("fmu cosim x.fmu", "--timeout", ("-1", "nan", "abc")),
+    ("fmu simulate x.fmu", "--tolerance", ("0", "-1", "nan")),
 ]
 NUMERIC = [
     Case("numeric option", (*prefix.split(), option, value), 2, option)

@@ -8,7 +8,8 @@
     dmeda fmu validate FILE.fmu [--json]
     dmeda fmu simulate FILE.fmu [--interface me|cs] [--duration T] [--step H] [--solver CVode|Euler]
                                 [--tolerance TOL] [--timeout S] [--set NAME=VALUE ...] [--csv F] [--json]
-    dmeda fmu cosim FILE.fmu [--duration T] [--step H] [--reference ...] [--map NAME=FMUNAME ...] [--json]
+    dmeda fmu cosim FILE.fmu [--duration T] [--step H] [--reference ...] [--map NAME=FMUNAME ...]
+                             [--solver rk4|cvode] [--tolerance TOL] [--me-step H] [--timeout S] [--json]
     dmeda fmu cosim --system FILE.toml|.ssd|.ssp [--duration T] [--step H] [--order ...] [--csv F] [--json]
 """
 
@@ -18,7 +19,7 @@ import argparse
 import sys
 from typing import Any
 
-from ..cli import ArgumentParser, _common_options, emit
+from ..cli import ArgumentParser, _common_options, emit, nonnegative_float, positive_float
 from ..errors import FMUInputError
 from ..io import atomic_write_text
 from . import config_from_args
@@ -104,7 +105,10 @@ def _simulation_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument("--step", type=float, default=None, help="output interval / CS step / Euler step [s]")
     p.add_argument("--solver", choices=("CVode", "Euler"), default=None, help="ME solver (default CVode)")
     p.add_argument(
-        "--tolerance", type=float, default=None, help="relative tolerance (CVode; passed to CS FMUs)"
+        "--tolerance",
+        type=positive_float,
+        default=None,
+        help="relative tolerance (CVode; passed to CS FMUs)",
     )
     p.add_argument(
         "--timeout",
@@ -127,9 +131,21 @@ def _simulation_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument("--step", type=float, default=None, help="communication step [s] (default 1e-3)")
     p.add_argument("--order", choices=("jacobi", "gauss-seidel"), default=None)
     p.add_argument("--solver", choices=("rk4", "cvode"), default=None, help="master-side ME solver")
-    p.add_argument("--me-step", type=float, default=None, help="RK4 sub-step of ME FMUs [s]")
-    p.add_argument("--tolerance", type=float, default=None, help="CVODE relative tolerance")
-    p.add_argument("--timeout", type=float, default=None, help="wall-time limit [s]")
+    p.add_argument(
+        "--me-step",
+        type=positive_float,
+        default=None,
+        help="sub-step of ME FMUs [s] (RK4 step, CVODE's largest step; at most --step)",
+    )
+    p.add_argument(
+        "--tolerance", type=positive_float, default=None, help="CVODE relative tolerance (--solver cvode)"
+    )
+    p.add_argument(
+        "--timeout",
+        type=nonnegative_float,
+        default=None,
+        help="wall-time limit [s]: the run stops with exit 1 beyond it (default and 0: none)",
+    )
     p.add_argument("--reference", default="circle", help="line, circle or a reference JSON file (plant mode)")
     p.add_argument("--disturbance", choices=("constant", "none", "square"), default="constant")
     p.add_argument("--coupling", choices=("zoh", "stage"), default="zoh")
@@ -293,7 +309,7 @@ def _system(args: argparse.Namespace, config: Any) -> int:
                 f"--{flag} applies to the plant mode (dmeda fmu cosim FILE.fmu), not to --system"
             )
     overrides = {"order": args.order, "solver": args.solver, "me_step": args.me_step}
-    overrides.update({"tolerance": args.tolerance, "timeout": args.timeout})
+    overrides.update({"tolerance": args.tolerance, "timeout": args.timeout or None})
     if args.coupling != "zoh":
         overrides["coupling"] = args.coupling
     system, defaults = load_system(args.system, config, **overrides)
@@ -319,6 +335,43 @@ def _system(args: argparse.Namespace, config: Any) -> int:
     return 1 if discarded else 0
 
 
+def _check_plant_solver(args: argparse.Namespace, step: float) -> None:
+    """Refuse the master-solver options a plant-mode run would ignore (before any work).
+
+    ``--solver``, ``--tolerance`` and ``--me-step`` drive the master's integration of a
+    Model Exchange plant under zero-order-hold coupling: a Co-Simulation plant integrates
+    itself, stage coupling is one RK4 over plant and controller, the tolerance is CVODE's,
+    and a sub-step longer than the communication step would be cut to it.
+    """
+    given = [
+        f"--{n.replace('_', '-')}" for n in ("solver", "tolerance", "me_step") if getattr(args, n) is not None
+    ]
+    if not given:
+        return
+    if args.tolerance is not None and args.solver != "cvode":
+        raise FMUInputError("--tolerance is CVODE's relative tolerance: it goes with --solver cvode")
+    if args.me_step is not None and args.me_step > step:
+        raise FMUInputError(
+            f"--me-step {args.me_step:g} s must not exceed the communication step ({step:g} s)"
+        )
+    names, verb = ", ".join(given), "applies" if len(given) == 1 else "apply"
+    if args.coupling == "stage":
+        raise FMUInputError(
+            f"{names} {verb} to --coupling zoh (stage coupling integrates the plant and the "
+            "controller with one RK4 step)"
+        )
+    from ..fmu.reader import inspect_fmu
+
+    interfaces = inspect_fmu(args.fmu, validate=False)["interfaces"]
+    used = args.interface if args.interface != "auto" else ("CS" if "CoSimulation" in interfaces else "ME")
+    if used == "CS":
+        raise FMUInputError(
+            f"{names} {verb} to a Model Exchange plant; {args.fmu} is used as Co-Simulation "
+            "(it integrates itself)"
+            + ("; pass --interface ME to integrate it here" if "ModelExchange" in interfaces else "")
+        )
+
+
 def _cosim(args: argparse.Namespace, config: Any) -> int:
     import numpy as np
 
@@ -332,6 +385,7 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
     mapping = _pairs(args.map, "--map")
     duration = 10.0 if args.duration is None else args.duration
     step = 1e-3 if args.step is None else args.step
+    _check_plant_solver(args, step)
     loop = build_closed_loop(args.reference, config, args.disturbance)
     res = cosimulate(
         args.fmu,
@@ -343,6 +397,9 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
         mapping=mapping,
         solver=args.solver or "rk4",
         order=args.order or "jacobi",
+        tolerance=1e-6 if args.tolerance is None else args.tolerance,
+        me_step=args.me_step,
+        timeout=args.timeout or None,
     )
     payload = res.to_dict()
     if args.compare:

@@ -164,6 +164,8 @@ def cosimulate(
     solver: str = "rk4",
     order: str = "jacobi",
     tolerance: float = 1e-6,
+    me_step: float | None = None,
+    timeout: float | None = None,
 ) -> SimulationResult:
     """Co-simulate the DME-DA controller (a native block) with a plant FMU.
 
@@ -201,6 +203,10 @@ def cosimulate(
         Advancing order of plant and controller.
     tolerance : float
         Relative tolerance of CVODE (``solver="cvode"``).
+    me_step : float, optional
+        RK4 sub-step of an ME plant [s] (default: the communication step).
+    timeout : float, optional
+        Wall-time limit of the run [s]: :class:`~dmeda_ctrl.errors.SimulationError` beyond.
 
     Returns
     -------
@@ -217,7 +223,9 @@ def cosimulate(
     """
     duration, step, loop, x0, p = _inputs(duration, step, coupling, loop, reference, config, x0, p)
     names = resolve_mapping(mapping)
-    options = SystemOptions(order=order, coupling=coupling, solver=solver, tolerance=tolerance)
+    options = SystemOptions(
+        order=order, coupling=coupling, solver=solver, tolerance=tolerance, me_step=me_step, timeout=timeout
+    )
     res, plant, param_names, skipped = _run_plant(
         fmu_path, interface, loop, names, x0, p, mapping, options, duration, step
     )
