@@ -46,7 +46,7 @@ from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.models.batch import METRIC_NAMES, BatchResult, simulate_batch
 from dmeda_ctrl.models.closed_loop import ClosedLoop, ClosedLoopOptions, closed_loop
-from dmeda_ctrl.models.reference import reference_from_spec
+from dmeda_ctrl.models.reference import Reference, reference_from_spec
 from dmeda_ctrl.optim import minimize
 from dmeda_ctrl.options import require_int, require_positive
 from dmeda_ctrl.rng import make_rng
@@ -188,7 +188,7 @@ class LoopSpec:
         with _LOOPS_LOCK:
             loop = _LOOPS.get(self)
         if loop is None:
-            ref = self.reference
+            ref: str | Reference = self.reference
             if self.reference_span is not None:
                 ref = reference_from_spec(self.reference, span=self.reference_span)
             loop = closed_loop(self.config, ref, self.disturbance, self.controller, self.options)

@@ -458,7 +458,7 @@ def _run_groups(
         except BaseException:  # Ctrl-C or SIGTERM while waiting: likewise
             halt.set()
             raise
-        errors = [f.exception() for f in futures if f.exception() is not None]
+        errors = [e for e in (f.exception() for f in futures) if e is not None]
         if errors:
             raise next((e for e in errors if not isinstance(e, RunStopped)), errors[0])
         return [run for f in futures for run in f.result()]
