@@ -5,13 +5,14 @@ from __future__ import annotations
 import filecmp
 import json
 import math
+import time
 
 import numpy as np
 import pytest
 
 from dmeda_ctrl.bench.experiments import ALL, run_bench
 from dmeda_ctrl.bench.results import mean_std, wilcoxon_p
-from dmeda_ctrl.bench.runner import Executor, task_seeds
+from dmeda_ctrl.bench.runner import Executor, Task, task_seeds
 from dmeda_ctrl.errors import ConfigError
 
 FIGURES = (
@@ -167,3 +168,23 @@ def test_bench_rejects_config_instead_of_ignoring_it(cli, tmp_path):
     assert proc.returncode == 2
     assert "--config is not supported" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+def _hold(seconds: float) -> float:
+    """A task that takes *seconds* (module level: pool workers run it)."""
+    time.sleep(seconds)
+    return seconds
+
+
+def test_a_failed_or_interrupted_map_ends_the_pool_at_once():
+    """A failing task (here a TypeError at once) ends the pool's other busy workers and
+    queued tasks instead of waiting 30 s for them (a Ctrl-C takes the same path); the
+    executor's next map gets a new pool."""
+    tasks = [Task("math:sqrt", {"x": -1.0})] + [Task(f"{__name__}:_hold", {"seconds": 30.0})] * 5
+    start = time.monotonic()
+    with Executor("process", 2) as ex:
+        with pytest.raises(TypeError, match="keyword"):
+            ex.map(tasks)
+        assert ex.map([Task(f"{__name__}:_hold", {"seconds": 0.0})]) == [0.0]
+    took = time.monotonic() - start
+    assert took < 5.0, f"{took:.1f} s to fail, map again and close"

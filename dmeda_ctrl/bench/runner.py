@@ -15,7 +15,7 @@ import os
 import sys
 import zlib
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from contextvars import ContextVar, Token
 from dataclasses import dataclass, field
 from typing import Any
@@ -24,7 +24,7 @@ import numpy as np
 
 from dmeda_ctrl.errors import BenchmarkError, ConfigError
 from dmeda_ctrl.extras import missing_extra
-from dmeda_ctrl.workers import process_pool
+from dmeda_ctrl.workers import WatchedProcessPool, process_pool
 
 try:
     from tqdm import tqdm
@@ -141,7 +141,7 @@ class Executor:
         self.scheduler = scheduler
         self.progress = bool(progress)
         self._client = None
-        self._pool: ProcessPoolExecutor | None = None
+        self._pool: WatchedProcessPool | None = None
         self._tokens: list[Token[bool]] = []
 
     # -- lifecycle ---------------------------------------------------------------
@@ -210,26 +210,41 @@ class Executor:
                     bar.update(1)
                 return out
             if self.kind == "process":
-                if self._pool is None:
-                    self._pool = process_pool(self.workers)
-                futures = {self._pool.submit(run_task, t): i for i, t in enumerate(tasks)}
-                results: list[Any] = [None] * len(tasks)
-                for fut in as_completed(futures):
-                    results[futures[fut]] = fut.result()
-                    bar.update(1)
-                return results
+                return self._map_pool(tasks, bar)
             client = self._dask_client()
             futures = client.map(run_task, tasks, pure=False)
             from distributed import as_completed as dask_completed
 
             index = {f.key: i for i, f in enumerate(futures)}
-            results = [None] * len(tasks)
-            for fut in dask_completed(futures):
-                results[index[fut.key]] = fut.result()
-                bar.update(1)
+            results: list[Any] = [None] * len(tasks)
+            try:
+                for fut in dask_completed(futures):
+                    results[index[fut.key]] = fut.result()
+                    bar.update(1)
+            except BaseException:  # Ctrl-C, SIGTERM or a failed task: the cluster drops the rest
+                client.cancel(futures)
+                raise
             return results
         finally:
             bar.close()
+
+    def _map_pool(self, tasks: list[Task], bar: tqdm) -> list[Any]:
+        """The tasks on the process pool; on an interrupt or a failed task the pool's queued
+        tasks are cancelled and its workers ended at once (a new pool serves the next map)."""
+        if self._pool is None:
+            self._pool = process_pool(self.workers)
+        pool = self._pool
+        try:
+            futures = {pool.submit(run_task, t): i for i, t in enumerate(tasks)}
+            results: list[Any] = [None] * len(tasks)
+            for fut in as_completed(futures):
+                results[futures[fut]] = fut.result()
+                bar.update(1)
+            return results
+        except BaseException:
+            self._pool = None
+            pool.stop()
+            raise
 
 
 def _bar(total: int, description: str, enabled: bool) -> tqdm:
