@@ -1,15 +1,15 @@
 """Parameter distributions of a robustness study, written ``NAME=KIND(A,B)``.
 
-=============  =====================  ==================================================
-kind           arguments              value
-=============  =====================  ==================================================
-normal         mean, std              ``mean + std·Φ⁻¹(u)``
-truncnormal    mean, std[, low, high] the normal truncated to [low, high] (default: the
-                                      parameter's physical bounds)
-uniform        low, high              ``low + (high − low)·u``
-scale          low, high              nominal × ``(low + (high − low)·u)``
-loguniform     low, high (> 0)        ``exp(ln low + (ln high − ln low)·u)``
-=============  =====================  ==================================================
+=============  ========================  ==================================================
+kind           arguments                 value
+=============  ========================  ==================================================
+normal         mean, std                 ``mean + std·Φ⁻¹(u)``
+truncnormal    mean, std[, low, high]    the normal truncated to [low, high] (default: the
+                                         parameter's physical bounds)
+uniform        low, high                 ``low + (high − low)·u``
+scale          low, high                 nominal × ``(low + (high − low)·u)``
+loguniform     low, high (> 0)           ``exp(ln low + (ln high − ln low)·u)``
+=============  ========================  ==================================================
 
 Each maps uniform design points ``u`` (Latin hypercube, Sobol, random) through its quantile
 function; :meth:`Distribution.bounds` gives the box of the worst-case search (normal:
@@ -19,12 +19,12 @@ mean ± 3 std, within the truncation).  Malformed specifications raise one-line
 A parameter may have physical bounds (the ``minimum``/``maximum`` of its
 :class:`~dmeda_ctrl.layout.Signal`, the ones configurations are checked against: a mass
 is positive, a friction level non-negative).  :meth:`Distribution.bounded` refuses a
-distribution whose support leaves them — a normal is unbounded, so it is refused on a
-bounded parameter unless its reach, mean ± :data:`NORMAL_REACH` std (the quantiles the
-designs use, ``u`` in [1e-12, 1 − 1e-12]), stays within them (``mass=normal(20,2)``
-reaches [5.9, 34.1] kg; ``normal(20,100)`` is refused) — and truncates a ``truncnormal``
-to them; nothing is clipped or truncated unless asked.  A truncation that keeps less than :data:`MIN_KEPT_PROBABILITY`
-of the normal's probability is refused (its samples would all sit at a bound).
+distribution whose support leaves them.  A normal's support is its reach, mean ±
+:data:`NORMAL_REACH` std (the quantiles the designs use, ``u`` in [1e-12, 1 − 1e-12]):
+``mass=normal(20,2)`` reaches [5.9, 34.1] kg and is taken, ``mass=normal(20,100)`` is
+refused.  A ``truncnormal`` is truncated to the bounds; nothing is clipped or truncated
+unless asked.  A truncation that keeps less than :data:`MIN_KEPT_PROBABILITY` of the
+normal's probability is refused (its samples would all sit at a bound).
 """
 
 from __future__ import annotations
