@@ -168,7 +168,8 @@ def _map_dask(fn: Any, tasks: list[tuple[Any, ...]], scheduler: Any) -> list[Any
         raise AnalysisError(f"cannot connect to the dask scheduler {scheduler}: {exc}") from None
     futures: list[Any] = []
     try:
-        futures = [client.submit(fn, *t, pure=False) for t in tasks]
+        for t in tasks:  # one by one: an interrupt while submitting cancels what was sent
+            futures.append(client.submit(fn, *t, pure=False))
         _wait_dask(futures)
         return list(client.gather(futures))
     except BaseException:  # Ctrl-C, SIGTERM or a failed task: the cluster drops the rest

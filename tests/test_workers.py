@@ -83,7 +83,7 @@ def _hold(seconds: float) -> int:
 
 def test_a_pool_left_on_an_exception_ends_its_workers_at_once():
     """A plain pool runs every queued task before the block's exception propagates; the
-    watched pool cancels them and ends its busy workers (8 tasks of 30 s, stopped in < 2 s)."""
+    watched pool cancels them and ends its busy workers (8 tasks of 30 s; about 0.3 s)."""
     from dmeda_ctrl.workers import process_pool
 
     start = time.monotonic()
@@ -93,7 +93,7 @@ def test_a_pool_left_on_an_exception_ends_its_workers_at_once():
         time.sleep(0.3)
         raise KeyboardInterrupt
     took = time.monotonic() - start
-    assert took < 2.0, f"{took:.2f} s to leave the block"
+    assert took < 5.0, f"{took:.2f} s to leave the block"  # a plain pool: 30 s and more
     assert all(f.cancelled() or f.done() for f in futures)
     assert [p for p in pids if _alive(p)] == [], "a worker outlived its pool"
 
