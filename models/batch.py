@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.errors import DivergenceError, ModelError, RunStopped
-from dmeda_ctrl.limits import check_limit
+from dmeda_ctrl.limits import check_limit, limit_value
 from dmeda_ctrl.options import require_int
 from dmeda_ctrl.rng import make_rng
 
@@ -366,8 +366,9 @@ def simulate_batch(
     trace_signals : sequence of str
         State or output names (or ``"position_error"``) to trace.
     threads : int, optional
-        Worker threads, each running one group of runs at a time (default: the CPU count;
-        at most the number of groups).  The results do not depend on it.
+        Worker threads, each running one group of runs at a time (default: the CPU count,
+        at most the ``workers`` limit ``DMEDA_MAX_WORKERS``; at most the number of groups;
+        more than the limit is refused).  The results do not depend on it.
     runs_per_call : int, optional
         Runs per group, i.e. per mapped call (default 2, fewer when N is small so that every
         worker gets a group); memory grows with ``threads × runs_per_call``.
@@ -387,7 +388,8 @@ def simulate_batch(
     n = params.shape[0]
     check_limit("batch", n, f"a batch of {n} runs")
     duration, dt, n_steps = check_run(duration, dt, "rk4", loop.options.delay)
-    threads = require_int("threads", threads if threads is not None else (os.cpu_count() or 1), 1)
+    default = min(os.cpu_count() or 1, limit_value("workers"))  # a many-core machine: the limit
+    threads = require_int("threads", threads if threads is not None else default, 1)
     if runs_per_call is None:
         size = max(1, min(_RUNS_PER_CALL, -(-n // threads)))
     else:
@@ -409,6 +411,7 @@ def simulate_batch(
     }
     groups = [list(range(start, min(start + size, n))) for start in range(0, n, size)]
     workers = min(threads, len(groups))
+    check_limit("workers", workers, f"{workers} worker threads")
     finished = _run_groups(loop, sim, groups, size, workers, params, n_steps, settings)
     return _collect(
         loop, params, finished, n_steps, dt, settings, {"threads": workers, "runs_per_call": size}

@@ -204,11 +204,24 @@ def test_a_failing_worker_halts_a_busy_one_mid_run_and_its_error_is_raised(monke
     assert time.monotonic() - start < 2.0
 
 
+def test_worker_threads_are_capped_at_the_groups_and_the_limit(monkeypatch):
+    loop = closed_loop(reference="line")
+    monkeypatch.setenv("DMEDA_MAX_WORKERS", "2")  # threads beyond the groups are not started
+    assert (
+        simulate_batch(loop, np.tile(loop.p0, (2, 1)), 0.1, threads=100, runs_per_call=1).meta["threads"] == 2
+    )
+    with pytest.raises(LimitError, match="3 worker threads needs 3 workers.*DMEDA_MAX_WORKERS"):
+        simulate_batch(loop, np.tile(loop.p0, (3, 1)), 0.1, threads=3, runs_per_call=1)
+    monkeypatch.setattr("os.cpu_count", lambda: 256)  # the default on a many-core machine: the limit
+    assert simulate_batch(loop, np.tile(loop.p0, (4, 1)), 0.1, runs_per_call=1).meta["threads"] == 2
+
+
 def test_batch_limits(monkeypatch):
     loop = closed_loop(reference="line")
     monkeypatch.setenv("DMEDA_MAX_BATCH", "2")
     with pytest.raises(LimitError, match="a batch of 3 runs needs 3 runs.*DMEDA_MAX_BATCH"):
         simulate_batch(loop, np.tile(loop.p0, (3, 1)), 1.0)
+
     with pytest.raises(ModelError, match="one seed per run"):
         simulate_batch(
             closed_loop(reference="line", options=ClosedLoopOptions(noise=0.1)),
