@@ -5,9 +5,15 @@ A study varies closed-loop parameters by name (the ``parameters`` layout of
 ``friction_theta``, ``disturbance_x``, …, and the gains) with one distribution each::
 
     mass=normal(20,2)             mean 20, standard deviation 2
+    mass=truncnormal(20,10)       the same normal truncated to the physical bounds of mass
     friction_theta=uniform(1.5,2.5)
     disturbance_x=scale(0.8,1.2)  the nominal value times U(0.8, 1.2)
     kv=loguniform(50,200)
+
+A distribution must stay within its parameter's physical bounds (mass > 0, friction
+levels >= 0, gains > 0: the bounds of the parameter layout, those ``--config`` is checked
+against): ``mass=uniform(-30,-10)`` or ``mass=normal(20,100)`` is refused, not simulated
+and counted as diverged; ``truncnormal`` truncates explicitly, and the summary reports it.
 
 The controllers keep their nominal design (they use the configured robot model); only the
 simulated plant (and any varied gain) changes.  Samples are a Latin hypercube, a scrambled
@@ -40,12 +46,13 @@ from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.models.batch import METRIC_NAMES, BatchResult, simulate_batch
 from dmeda_ctrl.models.closed_loop import ClosedLoop, ClosedLoopOptions, closed_loop
+from dmeda_ctrl.models.reference import Reference, reference_from_spec
 from dmeda_ctrl.optim import minimize
 from dmeda_ctrl.options import require_int, require_positive
 from dmeda_ctrl.rng import make_rng
 
 from .distributions import DISTRIBUTIONS, Distribution, parse_distribution, parse_distribution_list
-from .robustness_tasks import EXECUTORS, check_executor, evaluate_study
+from .robustness_tasks import EXECUTORS, TASK_RUNS, check_executor, evaluate_study
 
 __all__ = [
     "DISTRIBUTIONS",
@@ -54,6 +61,7 @@ __all__ = [
     "Distribution",
     "parse_distribution",
     "parse_distributions",
+    "parameter_bounds",
     "LoopSpec",
     "sample_parameters",
     "RobustnessResult",
@@ -74,7 +82,9 @@ def parse_distributions(specs: Sequence[str], loop: ClosedLoop | None = None) ->
     specs : sequence of str
         The specifications (:mod:`.distributions`).
     loop : ClosedLoop, optional
-        Closed loop whose ``parameters`` layout must contain each name.
+        Closed loop whose ``parameters`` layout must contain each name; each distribution
+        must stay within its parameter's physical bounds (a ``truncnormal`` is truncated
+        to them).
 
     Returns
     -------
@@ -83,24 +93,56 @@ def parse_distributions(specs: Sequence[str], loop: ClosedLoop | None = None) ->
     """
     out = parse_distribution_list(specs)
     if loop is not None:
-        _check_names(loop, out)
+        out = _check_names(loop, out)
     return out
 
 
-def _check_names(loop: ClosedLoop, dists: Mapping[str, Distribution]) -> None:
-    """Every name is a parameter of *loop*, and no ``scale`` multiplies a nominal value of 0
-    (it would vary nothing: every run would get 0)."""
+def _check_names(loop: ClosedLoop, dists: Mapping[str, Distribution]) -> dict[str, Distribution]:
+    """The distributions for *loop*: every name is one of its parameters, no ``scale``
+    multiplies a nominal value of 0 (it would vary nothing: every run would get 0), and each
+    stays within its parameter's physical bounds (:meth:`Distribution.bounded`: a
+    ``truncnormal`` is truncated to them, a distribution leaving them is refused)."""
     valid = list(loop.parameter_names)
+    out: dict[str, Distribution] = {}
     for name, dist in dists.items():
         if name not in valid:
             close = difflib.get_close_matches(name, valid, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise ConfigError(f"unknown parameter {name!r}{hint} valid: {', '.join(valid)}")
-        if dist.kind == "scale" and float(loop.p0[loop.parameters.index(name)]) == 0.0:
+        nominal = float(loop.p0[loop.parameters.index(name)])
+        if dist.kind == "scale" and nominal == 0.0:
             raise ConfigError(
                 f"{name}={dist}: the nominal {name} of this loop is 0, so a scale varies nothing; "
                 "give its values, e.g. uniform(low,high)"
             )
+        sig = loop.parameters.signal(name)
+        out[name] = dist.bounded(name, sig.minimum, sig.maximum, nominal, sig.unit)
+    return out
+
+
+def parameter_bounds(loop: ClosedLoop, names: Sequence[str]) -> dict[str, tuple[float | None, float | None]]:
+    """The physical bounds ``(minimum, maximum)`` of parameters of *loop* (None: unbounded).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop.
+    names : sequence of str
+        Parameter names.
+
+    Returns
+    -------
+    dict
+        Name -> ``(minimum, maximum)``.
+    """
+    return {n: (loop.parameters.signal(n).minimum, loop.parameters.signal(n).maximum) for n in names}
+
+
+def _check_span(spec: LoopSpec, duration: float) -> None:
+    if spec.reference_span is not None and duration > spec.reference_span:
+        raise ConfigError(
+            f"runs of {duration:g} s exceed the loop's reference_span of {spec.reference_span:g} s"
+        )
 
 
 _LOOPS: dict[LoopSpec, ClosedLoop] = {}
@@ -123,6 +165,10 @@ class LoopSpec:
         ``"none"``, ``"constant"`` or ``"square"``.
     options : ClosedLoopOptions
         Torque limit, delay, noise, ...
+    reference_span : float, optional
+        Seconds of a file reference the runs need: only those samples are interpolated
+        (:func:`~dmeda_ctrl.models.reference.load_reference`); a study may not run longer.
+        Default: the whole file.
     """
 
     config: Config = field(default_factory=default_config)
@@ -130,6 +176,7 @@ class LoopSpec:
     controller: str = "dme-da"
     disturbance: str = "constant"
     options: ClosedLoopOptions = field(default_factory=ClosedLoopOptions)
+    reference_span: float | None = None
 
     def build(self) -> ClosedLoop:
         """The closed loop (built once per process and spec).
@@ -141,7 +188,10 @@ class LoopSpec:
         with _LOOPS_LOCK:
             loop = _LOOPS.get(self)
         if loop is None:
-            loop = closed_loop(self.config, self.reference, self.disturbance, self.controller, self.options)
+            ref: str | Reference = self.reference
+            if self.reference_span is not None:
+                ref = reference_from_spec(self.reference, span=self.reference_span)
+            loop = closed_loop(self.config, ref, self.disturbance, self.controller, self.options)
             with _LOOPS_LOCK:
                 _LOOPS[self] = loop
         return loop
@@ -182,7 +232,7 @@ def sample_parameters(
         close = difflib.get_close_matches(str(sampling), SAMPLINGS, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise ConfigError(f"unknown sampling {sampling!r}{hint} valid: {', '.join(SAMPLINGS)}")
-    _check_names(loop, distributions)
+    distributions = _check_names(loop, distributions)
     gen = make_rng(rng)
     d = len(distributions)
     if sampling == "lhs":
@@ -262,6 +312,9 @@ class RobustnessResult:
         Result of :func:`worst_case_search`, if run.
     meta : dict
         Duration, dt, executor, wall time, runs per second, ...
+    bounds : dict
+        Name -> physical bounds ``(minimum, maximum)`` of the varied parameters (None:
+        unbounded on that side).
     """
 
     batch: BatchResult
@@ -270,6 +323,7 @@ class RobustnessResult:
     seed: int | None
     worst_case: WorstCase | None = None
     meta: dict[str, Any] = field(default_factory=dict)
+    bounds: dict[str, tuple[float | None, float | None]] = field(default_factory=dict)
 
     def summary(self, metrics: Sequence[str] = METRIC_NAMES) -> dict[str, Any]:
         """Statistics over the runs that did not diverge, and the diverged runs.
@@ -283,7 +337,10 @@ class RobustnessResult:
         -------
         dict
             ``runs``, ``diverged``, ``diverged_share``, ``metrics`` (name -> mean, p50,
-            p95, max, finite count), ``diverged_runs`` (index, parameters, reason).
+            p95, max, finite count), ``diverged_runs`` (index, parameters, reason),
+            ``distributions``, ``parameter_bounds`` (name -> ``[minimum, maximum]``, None:
+            unbounded) and ``truncated`` (name -> ``low``, ``high`` and the kept share of
+            the normal's probability, for each ``truncnormal``).
         """
         b = self.batch
         ok = ~b.diverged
@@ -320,6 +377,12 @@ class RobustnessResult:
             "metrics": stats,
             "diverged_runs": failed,
             "distributions": {k: str(v) for k, v in self.distributions.items()},
+            "parameter_bounds": {k: list(v) for k, v in self.bounds.items()},
+            "truncated": {
+                k: {"low": v.low, "high": v.high, "kept_probability": v.kept_probability()}
+                for k, v in self.distributions.items()
+                if v.kind == "truncnormal"
+            },
             "sampling": self.sampling,
             "seed": self.seed,
             "worst_case": None if self.worst_case is None else self.worst_case.to_dict(),
@@ -338,7 +401,7 @@ def robustness_study(
     executor: str = "serial",
     workers: int | None = None,
     scheduler: Any = None,
-    task_runs: int = 32,
+    task_runs: int = TASK_RUNS,
     threads: int = 1,
     initial_offset: float = 0.0,
 ) -> RobustnessResult:
@@ -361,7 +424,8 @@ def robustness_study(
     executor : {"serial", "thread", "process", "dask"}
         Where the tasks run.
     workers : int, optional
-        Threads / processes of the local pools (default 2).
+        Threads / processes of the local pools (default 2; at most one per task, and at
+        most the ``workers`` limit, ``DMEDA_MAX_WORKERS``).
     scheduler : str or distributed.Client, optional
         The dask scheduler (``executor="dask"``).
     task_runs : int
@@ -376,16 +440,15 @@ def robustness_study(
     RobustnessResult
     """
     loop = spec.build()
-    dists = (
-        dict(distributions)
-        if isinstance(distributions, Mapping)
-        else parse_distributions(distributions, loop)
+    dists = _check_names(
+        loop, distributions if isinstance(distributions, Mapping) else parse_distributions(distributions)
     )
-    _check_names(loop, dists)
     runs = require_int("runs", runs, 1)
     check_limit("batch", runs, f"a sweep of {runs} runs")
     require_positive("duration", duration)
-    w, size = check_executor(executor, workers, task_runs)
+    _check_span(spec, duration)
+    w, size = check_executor(executor, workers, task_runs, runs)
+    check_limit("workers", require_int("threads", threads, 1), f"{threads} threads per task")
     gen = make_rng(seed)
     params = sample_parameters(loop, dists, runs, sampling, gen)
     seeds: list[int | None] = [int(s) for s in gen.integers(0, 2**32, size=runs)]
@@ -402,7 +465,7 @@ def robustness_study(
     meta = dict(settings, executor=executor, workers=w if executor in ("thread", "process") else None)
     meta.update(wall_time_s=wall, runs_per_second=runs / wall if wall > 0 else None)
     meta.update(controller=spec.controller, reference=spec.reference, disturbance=spec.disturbance)
-    return RobustnessResult(batch, dists, sampling, seed, None, meta)
+    return RobustnessResult(batch, dists, sampling, seed, None, meta, parameter_bounds(loop, list(dists)))
 
 
 def worst_case_search(
@@ -451,8 +514,9 @@ def worst_case_search(
         close = difflib.get_close_matches(metric, METRIC_NAMES, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise ConfigError(f"unknown metric {metric!r}{hint} valid: {', '.join(METRIC_NAMES)}")
+    _check_span(spec, duration)
     loop = spec.build()
-    _check_names(loop, distributions)
+    distributions = _check_names(loop, distributions)
     names = list(distributions)
     idx = [loop.parameters.index(n) for n in names]
     box = np.array([distributions[n].bounds(float(loop.p0[i])) for n, i in zip(names, idx)])

@@ -19,7 +19,7 @@ import pytest
 
 from dmeda_ctrl.bench import continuous, runner
 from dmeda_ctrl.bench.results import BenchContext
-from dmeda_ctrl.bench.runner import task_seeds
+from dmeda_ctrl.bench.runner import Executor, Task, task_seeds
 from dmeda_ctrl.cli import build_parser
 from dmeda_ctrl.errors import ConfigError
 
@@ -126,3 +126,23 @@ def test_task_seeds_spawned_and_stable():
     assert s != task_seeds(1, "table2/noise", 20) and s != task_seeds(0, "table2/square", 20)
     with pytest.raises(ConfigError, match="seed must be a non-negative integer"):
         task_seeds(-1, "x", 2)
+
+
+def _hold(seconds: float) -> float:
+    """A task that takes *seconds* (module level: pool workers run it)."""
+    time.sleep(seconds)
+    return seconds
+
+
+def test_a_failed_or_interrupted_map_ends_the_pool_at_once():
+    """A failing task (here a TypeError at once) ends the pool's other busy workers and
+    queued tasks instead of waiting 30 s for them (a Ctrl-C takes the same path); the
+    executor's next map gets a new pool."""
+    tasks = [Task("math:sqrt", {"x": -1.0})] + [Task(f"{__name__}:_hold", {"seconds": 30.0})] * 5
+    start = time.monotonic()
+    with Executor("process", 2) as ex:
+        with pytest.raises(TypeError, match="keyword"):
+            ex.map(tasks)
+        assert ex.map([Task(f"{__name__}:_hold", {"seconds": 0.0})]) == [0.0]
+    took = time.monotonic() - start
+    assert took < 5.0, f"{took:.1f} s to fail, map again and close"

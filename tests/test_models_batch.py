@@ -8,12 +8,13 @@ states bitwise), the streaming metrics against :func:`tracking_metrics` on whole
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import numpy as np
 import pytest
 
-from dmeda_ctrl.errors import LimitError, ModelError
+from dmeda_ctrl.errors import LimitError, ModelError, RunStopped
 from dmeda_ctrl.models import batch as batch_module
 from dmeda_ctrl.models import chunk_build, fixed_step
 from dmeda_ctrl.models.batch import METRIC_NAMES, parameter_matrix, simulate_batch
@@ -165,11 +166,66 @@ def test_an_interrupt_while_waiting_stops_the_workers(monkeypatch):
     assert len(started) <= 4, started
 
 
+#: A run of this long takes seconds (2e7 steps): a worker that did not stop mid-run shows.
+_LONG_RUN = 20000.0
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_stop_event_ends_the_batch_within_a_chunk(threads):
+    """The caller's stop event (set 0.2 s in) ends runs of seconds at once: RunStopped, no
+    partial result."""
+    loop = closed_loop(reference="line")
+    stop = threading.Event()
+    timer = threading.Timer(0.2, stop.set)
+    start = time.monotonic()
+    timer.start()
+    try:
+        with pytest.raises(RunStopped, match="stopped before its runs finished"):
+            simulate_batch(loop, np.tile(loop.p0, (2, 1)), _LONG_RUN, threads=threads, stop=stop)
+    finally:
+        timer.cancel()
+    assert time.monotonic() - start < 2.0
+
+
+def test_a_failing_worker_halts_a_busy_one_mid_run_and_its_error_is_raised(monkeypatch):
+    """The second worker fails 0.2 s in while the first is inside a run of seconds: the first
+    stops within a chunk, and the caller gets the failure, not the first worker's RunStopped."""
+    from dmeda_ctrl.models import batch as batch_module
+
+    real = batch_module._start_runs
+
+    def start_runs(loop, sim, group, index, params, settings):
+        if index == [1]:
+            time.sleep(0.2)
+            raise MemoryError("worker failed")
+        return real(loop, sim, group, index, params, settings)
+
+    monkeypatch.setattr(batch_module, "_start_runs", start_runs)
+    loop = closed_loop(reference="line")
+    start = time.monotonic()
+    with pytest.raises(MemoryError, match="worker failed"):
+        simulate_batch(loop, np.tile(loop.p0, (2, 1)), _LONG_RUN, threads=2, runs_per_call=1)
+    assert time.monotonic() - start < 2.0
+
+
+def test_worker_threads_are_capped_at_the_groups_and_the_limit(monkeypatch):
+    loop = closed_loop(reference="line")
+    monkeypatch.setenv("DMEDA_MAX_WORKERS", "2")  # threads beyond the groups are not started
+    assert (
+        simulate_batch(loop, np.tile(loop.p0, (2, 1)), 0.1, threads=100, runs_per_call=1).meta["threads"] == 2
+    )
+    with pytest.raises(LimitError, match="3 worker threads needs 3 workers.*DMEDA_MAX_WORKERS"):
+        simulate_batch(loop, np.tile(loop.p0, (3, 1)), 0.1, threads=3, runs_per_call=1)
+    monkeypatch.setattr("os.cpu_count", lambda: 256)  # the default on a many-core machine: the limit
+    assert simulate_batch(loop, np.tile(loop.p0, (4, 1)), 0.1, runs_per_call=1).meta["threads"] == 2
+
+
 def test_batch_limits(monkeypatch):
     loop = closed_loop(reference="line")
     monkeypatch.setenv("DMEDA_MAX_BATCH", "2")
     with pytest.raises(LimitError, match="a batch of 3 runs needs 3 runs.*DMEDA_MAX_BATCH"):
         simulate_batch(loop, np.tile(loop.p0, (3, 1)), 1.0)
+
     with pytest.raises(ModelError, match="one seed per run"):
         simulate_batch(
             closed_loop(reference="line", options=ClosedLoopOptions(noise=0.1)),

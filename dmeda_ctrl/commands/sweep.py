@@ -29,7 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         metavar="NAME=DIST",
         help="parameter distributions by closed-loop parameter name: normal(mean,std), "
-        "uniform(low,high), scale(low,high) (factor on the nominal), loguniform(low,high)",
+        "truncnormal(mean,std[,low,high]) (truncated to the parameter's physical bounds, or to "
+        "[low,high] within them), uniform(low,high), scale(low,high) (factor on the nominal), "
+        "loguniform(low,high); a distribution leaving the physical bounds (mass > 0, ...) is refused",
     )
     parser.add_argument(
         "--out",
@@ -81,7 +83,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("serial", "thread", "process", "dask"),
         help="where runs execute",
     )
-    parser.add_argument("--workers", type=int, default=None, help="threads / processes of a local pool")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="threads / processes of a local pool (default 2; at most one per task of 32 runs, "
+        "at most DMEDA_MAX_WORKERS, 64)",
+    )
     parser.add_argument(
         "--scheduler", default=None, metavar="ADDRESS", help="dask.distributed scheduler (--executor dask)"
     )
@@ -115,7 +123,14 @@ def _spec(args: argparse.Namespace):
     from ..models.closed_loop import ClosedLoopOptions
 
     options = ClosedLoopOptions(torque_limit=args.torque_limit, delay=args.delay, noise=args.noise)
-    return LoopSpec(config_from_args(args), args.reference, args.controller, args.disturbance, options)
+    return LoopSpec(
+        config_from_args(args),
+        args.reference,
+        args.controller,
+        args.disturbance,
+        options,
+        reference_span=args.duration,  # a file reference: only the samples the runs need
+    )
 
 
 def _text(payload: dict) -> str:
@@ -123,6 +138,11 @@ def _text(payload: dict) -> str:
     lines = [
         f"{s['runs']} runs, {s['diverged']} diverged ({100 * s['diverged_share']:.1f} %); {payload['out']}"
     ]
+    for name, cut in s.get("truncated", {}).items():
+        lines.append(
+            f"{name}: {s['distributions'][name]}, truncated to [{cut['low']:g}, {cut['high']:g}] "
+            f"(keeps {100 * cut['kept_probability']:.3g} % of the normal)"
+        )
     for name in ("position_error_max", "steady_position_error_max", payload["metric"]):
         st = s["metrics"].get(name)
         if st and st["n"]:
@@ -145,9 +165,13 @@ def run(args: argparse.Namespace) -> int:
 
     from ..analysis.robustness import parse_distributions, robustness_study, worst_case_search
     from ..analysis.robustness_report import write_study
+    from ..analysis.robustness_tasks import TASK_RUNS, check_executor
+    from ..limits import check_limit
     from ..models.batch import METRIC_NAMES
     from ..models.simulate import check_run
 
+    check_executor(args.executor, args.workers, TASK_RUNS, args.runs)  # before any worker starts
+    check_limit("workers", args.threads, f"--threads {args.threads}")
     check_output_directory(args.out, args.force)
     spec = _spec(args)
     check_run(args.duration, args.dt, "rk4", args.delay)
