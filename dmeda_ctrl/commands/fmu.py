@@ -436,7 +436,8 @@ def _check_plant_solver(args: argparse.Namespace, step: float) -> None:
     from ..fmu.reader import inspect_fmu
 
     interfaces = inspect_fmu(args.fmu, validate=False)["interfaces"]
-    used = args.interface if args.interface != "auto" else ("CS" if "CoSimulation" in interfaces else "ME")
+    interface = args.interface or "auto"
+    used = interface if interface != "auto" else ("CS" if "CoSimulation" in interfaces else "ME")
     if used == "CS":
         raise FMUInputError(
             f"{names} {verb} to a Model Exchange plant; {args.fmu} is used as Co-Simulation "
