@@ -29,11 +29,11 @@ fixed_step   the cached compiled chunk simulator (states and outputs recorded pe
 monitor      the divergence / validity monitor of every simulation path
 batch        many parameter sets of one closed loop (groups of runs on worker threads)
 results      SimulationResult and its assembly (outputs, metrics, columns)
-run_metrics  tracking metrics accumulated chunk by chunk
 integrators  the one RK4 step (symbolic and numeric)
 evaluate     zero-copy CasADi evaluation on NumPy buffers
 compiled     C code generation + cached compilation of CasADi Functions
-metrics      tracking metrics;  plots: tracking figures
+metrics      the robot's tracking metrics, whole series or chunk by chunk (compiled sums)
+plots        tracking figures
 benchmark    speed benchmark of the closed-loop simulation
 
 Every public name of these modules is re-exported here and imported lazily on first use
@@ -106,6 +106,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "estimation_mask",
         "overshoot_percent",
         "tracking_metrics",
+        "MetricsAccumulator",
     ),
     "plots": ("tracking_figure", "comparison_figure", "disturbance_figure", "save_figure"),
     "eso": (
@@ -158,7 +159,6 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "rk4_amplification",
     ),
     "batch": ("BatchResult", "simulate_batch", "parameter_matrix"),
-    "run_metrics": ("MetricsAccumulator",),
     "results": (
         "SimulationResult",
         "assemble_result",

@@ -12,7 +12,7 @@ map, which returns only when every run of the call is done, cannot give.  Each r
 depend only on its own parameters and seed, not on the thread or group that ran it.
 Memory stays bounded: a group holds
 one chunk of samples per run, every run keeps only its streaming metrics
-(:class:`~.run_metrics.MetricsAccumulator`), its divergence monitor and, if asked, a
+(:class:`~.metrics.MetricsAccumulator`), its divergence monitor and, if asked, a
 decimated trace of a few signals.  The states are bitwise those of single runs (same
 compiled code), the metrics equal :func:`~.simulate.simulate`'s up to summation rounding.
 
@@ -39,9 +39,8 @@ from dmeda_ctrl.rng import make_rng
 
 from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
 from .fixed_step import FixedStepSimulator, fixed_step_simulator, initial_state
-from .metrics import TrackingMetrics
+from .metrics import MetricsAccumulator, TrackingMetrics
 from .monitor import DivergenceMonitor, MonitorOptions, divergence_monitor
-from .run_metrics import MetricsAccumulator
 from .simulate import check_run
 
 __all__ = ["BatchResult", "simulate_batch", "parameter_matrix", "METRIC_NAMES"]

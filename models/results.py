@@ -5,7 +5,7 @@ outputs of every sample, :mod:`.fixed_step`) into a :class:`SimulationResult` wi
 re-evaluation; :func:`assemble_result` does the same for integrated states alone (CVODES,
 the co-simulation master): it evaluates the closed loop's output Function at every sample
 (chunked, zero-copy).  Both compute the tracking metrics with the streaming
-:class:`~.run_metrics.MetricsAccumulator` from the recorded frame errors and name every
+:class:`~.metrics.MetricsAccumulator` from the recorded frame errors and name every
 column from the closed loop's layouts.
 """
 
@@ -25,8 +25,7 @@ from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
 from .compiled import compile_cached
 from .evaluate import call_into
 from .fixed_step import loop_digest
-from .metrics import TrackingMetrics
-from .run_metrics import MetricsAccumulator
+from .metrics import MetricsAccumulator, TrackingMetrics
 
 __all__ = [
     "SimulationResult",

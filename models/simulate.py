@@ -3,7 +3,7 @@
 Fixed step (``method="rk4"``)
     The compiled, cached chunk simulator of :mod:`.fixed_step`: one classical RK4 step
     ``mapaccum``-ed over chunks of steps, recording each sample's states *and* outputs, so
-    a run is the integration plus a streaming metric pass (:mod:`.run_metrics`).  The
+    a run is the integration plus a streaming metric pass (:mod:`.metrics`).  The
     simulator is built once per closed loop, step, chunking and delay method (a repeated
     ``simulate`` does not rebuild it; a new process loads the compiled library from disk).
     The last RK4 stage of a step is evaluated an instant (1e-9·dt) before the step's end,
@@ -44,9 +44,9 @@ from dmeda_ctrl.rng import make_rng
 from .closed_loop import ClosedLoop
 from .fixed_step import DELAY_METHODS, FixedStepSimulator, fixed_step_simulator, initial_state, integrate
 from .integrators import rk4_step
+from .metrics import MetricsAccumulator
 from .monitor import DivergenceMonitor, MonitorOptions, divergence_monitor
 from .results import SimulationResult, assemble_result, cached_output_function, output_function, record_result
-from .run_metrics import MetricsAccumulator
 
 __all__ = [
     "SimulationResult",

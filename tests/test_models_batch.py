@@ -18,9 +18,8 @@ from dmeda_ctrl.models import batch as batch_module
 from dmeda_ctrl.models import chunk_build, fixed_step
 from dmeda_ctrl.models.batch import METRIC_NAMES, parameter_matrix, simulate_batch
 from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
-from dmeda_ctrl.models.metrics import tracking_metrics
+from dmeda_ctrl.models.metrics import MetricsAccumulator, tracking_metrics
 from dmeda_ctrl.models.monitor import MonitorOptions
-from dmeda_ctrl.models.run_metrics import MetricsAccumulator
 from dmeda_ctrl.models.simulate import simulate
 from dmeda_ctrl.rng import make_rng
 

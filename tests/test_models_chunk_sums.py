@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.errors import AnalysisError
-from dmeda_ctrl.models import chunk_sums
-from dmeda_ctrl.models.chunk_sums import SUMS, native_sums, numpy_sums, sums_kernel
+from dmeda_ctrl.models import _chunk_sums as chunk_sums
+from dmeda_ctrl.models._chunk_sums import SUMS, native_sums, numpy_sums, sums_kernel
 from dmeda_ctrl.models.closed_loop import closed_loop
-from dmeda_ctrl.models.run_metrics import MetricsAccumulator
+from dmeda_ctrl.models.metrics import MetricsAccumulator
 from dmeda_ctrl.models.simulate import simulate
 
 PEAKS = [i for i, name in enumerate(SUMS) if name.startswith(("peak_", "max_"))]
@@ -181,7 +181,7 @@ def test_native_and_numpy_accumulators_give_the_same_metrics():
 
 
 def test_native_true_without_a_kernel_is_an_error_and_none_falls_back(monkeypatch):
-    monkeypatch.setattr("dmeda_ctrl.models.run_metrics.sums_kernel", lambda: None)
+    monkeypatch.setattr("dmeda_ctrl.models.metrics.sums_kernel", lambda: None)
     n = 40
     c = _chunk(np.random.default_rng(3), n)
     acc = MetricsAccumulator(3.0, native=True)
