@@ -35,7 +35,7 @@ import numpy as np
 
 from dmeda_ctrl.errors import FMUInputError, ModelError
 from dmeda_ctrl.models.monitor import divergence_monitor
-from dmeda_ctrl.models.plant import PLANT_INPUTS, PLANT_STATES
+from dmeda_ctrl.models.plant import PLANT_DISTURBANCES, PLANT_INPUTS, PLANT_PARAMETERS, PLANT_STATES
 from dmeda_ctrl.models.results import SimulationResult, assemble_result
 from dmeda_ctrl.options import require_positive
 
@@ -54,22 +54,14 @@ __all__ = [
     "check_divergence",
 ]
 
-_STATES = ("x", "y", "theta", "v", "omega")
-_TORQUES = ("tau_r", "tau_l")
-_W = ("force_x", "force_y", "force_theta", "accel_v", "accel_omega")
-_PARAMS = (
-    "mass",
-    "inertia",
-    "wheel_radius",
-    "track_width",
-    "friction_x",
-    "friction_y",
-    "friction_theta",
-    "disturbance_x",
-    "disturbance_y",
-    "disturbance_theta",
-    "friction_smoothing",
-)
+_STATES = PLANT_STATES.names
+_TORQUES = PLANT_INPUTS.names
+_W = PLANT_DISTURBANCES.names
+#: Plant parameters the master leaves at the FMU's own values: the centre-of-mass offset,
+#: which joined the plant's parameters after the master's name set was fixed (so a mapping
+#: cannot name it and the FMU keeps the value it was exported with).
+_NOT_SET = ("com_offset",)
+_PARAMS = tuple(n for n in PLANT_PARAMETERS.names if n not in _NOT_SET)
 #: Names the master knows: plant outputs, torque inputs, disturbance inputs, parameters.
 CANONICAL_NAMES = _STATES + _TORQUES + _W + _PARAMS
 COUPLINGS = ("zoh", "stage")
@@ -390,7 +382,7 @@ def _plant_system(
     if need_w:
         blocks.append(SignalBlock("disturbance", _W, loop.disturbance.profile.sample))
         conns += [(f"disturbance.{n}", f"plant.{names[n]}") for n in _W]
-    params = {f"plant.{names[n]}": float(p[_PARAMS.index(n)]) for n in param_names}
+    params = {f"plant.{names[n]}": float(p[PLANT_PARAMETERS.index(n)]) for n in param_names}
     start, skipped = {}, []
     for n, value in zip(_STATES, x0[: len(_STATES)]):
         var = plant.info[names[n]]
