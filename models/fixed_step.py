@@ -338,17 +338,7 @@ def fixed_step_simulator(
     -------
     FixedStepSimulator
     """
-    if delay_method not in DELAY_METHODS:
-        raise ModelError(f"delay_method must be one of {', '.join(DELAY_METHODS)}, got {delay_method!r}")
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-        raise ModelError(f"dt must be a finite number > 0, got {dt!r}")
-    dt = float(dt)
-    n_shift = 0
-    if loop.options.delay > 0 and delay_method == "shift":
-        n_shift = max(1, int(round(loop.options.delay / dt)))
-    n_x = loop.n_core + loop.delay_width * n_shift if n_shift else loop.n_states
-    if steps_per_chunk is not None and int(steps_per_chunk) < 1:
-        raise ModelError(f"steps_per_chunk must be >= 1, got {steps_per_chunk!r}")
+    dt, n_shift, n_x = _state_size(loop, dt, delay_method, steps_per_chunk)
     digest = loop_digest(loop)
     folder = None if cache_directory is None else str(Path(cache_directory).resolve())
     key = (digest, repr(dt), delay_method, n_shift, steps_per_chunk, bool(compile), folder)
@@ -390,6 +380,25 @@ def fixed_step_simulator(
         while len(_SIMULATORS) > _CACHE_SIZE:
             _SIMULATORS.popitem(last=False)
     return sim
+
+
+def _state_size(
+    loop: ClosedLoop, dt: float, delay_method: str, steps_per_chunk: int | None
+) -> tuple[float, int, int]:
+    """Checked arguments of :func:`fixed_step_simulator`: ``(dt, n_shift, n_x)``, the step,
+    the length of the delay's shift register (0: none) and the simulated state's size."""
+    if delay_method not in DELAY_METHODS:
+        raise ModelError(f"delay_method must be one of {', '.join(DELAY_METHODS)}, got {delay_method!r}")
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise ModelError(f"dt must be a finite number > 0, got {dt!r}")
+    dt = float(dt)
+    n_shift = 0
+    if loop.options.delay > 0 and delay_method == "shift":
+        n_shift = max(1, int(round(loop.options.delay / dt)))
+    n_x = loop.n_core + loop.delay_width * n_shift if n_shift else loop.n_states
+    if steps_per_chunk is not None and int(steps_per_chunk) < 1:
+        raise ModelError(f"steps_per_chunk must be >= 1, got {steps_per_chunk!r}")
+    return dt, n_shift, n_x
 
 
 def _z2_columns(loop: ClosedLoop) -> slice:

@@ -332,15 +332,10 @@ class Planner:
         >>> mmas.solve(PlanningProblem(walled, (0, 0), (2, 0)), seed=0).found
         False
         """
-        from .postprocess import path_length_indices, remove_loops, shortcut
-
         if not isinstance(problem, PlanningProblem):
             raise MapError(f"solve() needs a PlanningProblem, got {type(problem).__name__}")
         grid = problem.grid
-        if pheromone is not None:
-            pheromone = np.asarray(pheromone, dtype=float)
-            if pheromone.shape != grid.neighbours.shape:
-                raise ConfigError(f"pheromone must have shape {grid.neighbours.shape}, got {pheromone.shape}")
+        pheromone = _checked_pheromone(grid, pheromone)
         rng = make_rng(seed)
         t0 = time.perf_counter()
         c0 = time.process_time()
@@ -349,15 +344,7 @@ class Planner:
         else:
             raw = self._solve(problem, rng, pheromone)
         found = raw.path.size > 0
-        if found:
-            idx = remove_loops(raw.path)
-            length = path_length_indices(grid, idx)
-            way = shortcut(grid, idx)
-            cells = grid.cells(idx)
-            way_cells = grid.cells(way)
-            smooth = float(sum(math.dist(a, b) for a, b in zip(way_cells[:-1], way_cells[1:])))
-        else:
-            cells, way_cells, length, smooth = [], [], math.inf, math.inf
+        cells, way_cells, length, smooth = _cleaned(grid, raw.path) if found else ([], [], math.inf, math.inf)
         elapsed = (time.perf_counter() - t0) * 1000.0
         cpu = (time.process_time() - c0) * 1000.0
         return PlanResult(
@@ -379,6 +366,27 @@ class Planner:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.options!r}, {self.termination!r})"
+
+
+def _checked_pheromone(grid: GridMap, pheromone: np.ndarray | None) -> np.ndarray | None:
+    """*pheromone* as a float array of the shape of ``grid.neighbours`` (None stays None)."""
+    if pheromone is None:
+        return None
+    pheromone = np.asarray(pheromone, dtype=float)
+    if pheromone.shape != grid.neighbours.shape:
+        raise ConfigError(f"pheromone must have shape {grid.neighbours.shape}, got {pheromone.shape}")
+    return pheromone
+
+
+def _cleaned(grid: GridMap, path: np.ndarray) -> tuple[list, list, float, float]:
+    """``(cells, smoothed cells, length, smoothed length)`` of a found raw path: its loops
+    removed, then shortcut along lines of sight."""
+    from .postprocess import path_length_indices, remove_loops, shortcut
+
+    idx = remove_loops(path)
+    way_cells = grid.cells(shortcut(grid, idx))
+    smooth = float(sum(math.dist(a, b) for a, b in zip(way_cells[:-1], way_cells[1:])))
+    return grid.cells(idx), way_cells, path_length_indices(grid, idx), smooth
 
 
 #: Path-length changes below this are rounding (lengths are sums of 1, √2 and √3 times the

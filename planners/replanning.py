@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,7 +28,7 @@ import numpy as np
 from dmeda_ctrl.errors import ConfigError
 
 from .base import PlanningProblem, PlanResult, Termination, make_rng, planner
-from .grid import GridMap
+from .grid import GridMap, octile_distance
 
 __all__ = ["ReplanningResult", "replan_dynamic", "step_cells"]
 
@@ -255,19 +255,36 @@ def replan_dynamic(
     >>> result.length >= 5 * 2 ** 0.5          # never shorter than the diagonal
     True
     """
-    from .grid import octile_distance
-
-    if n_obstacles < 0 or int(n_obstacles) != n_obstacles:
-        raise ConfigError(f"n_obstacles must be a non-negative integer, got {n_obstacles!r}")
-    if not 0.0 <= stay_probability <= 1.0:
-        raise ConfigError(f"stay_probability must be in [0, 1], got {stay_probability!r}")
+    _check_motion(n_obstacles, stay_probability)
     rng = make_rng(seed)
     problem = PlanningProblem(grid, tuple(start), tuple(goal))
     start, goal = problem.start, problem.goal
     algo = planner(algorithm, dict(options or {}), termination=termination)
-    if max_steps is None:
-        max_steps = int(4 * (octile_distance(start, goal) + 10))
+    max_steps = int(4 * (octile_distance(start, goal) + 10)) if max_steps is None else max_steps
     obstacles = _initial_obstacles(grid, start, goal, int(n_obstacles), rng)
+    plan = _planning(algo, grid, goal, obstacles, rng, warm_start)
+    run = _follow(grid, start, goal, obstacles, plan, rng, stay_probability, max_steps)
+    return _result(algo, goal, *run)
+
+
+def _check_motion(n_obstacles: int, stay_probability: float) -> None:
+    """ConfigError unless *n_obstacles* is a count and *stay_probability* a probability."""
+    if n_obstacles < 0 or int(n_obstacles) != n_obstacles:
+        raise ConfigError(f"n_obstacles must be a non-negative integer, got {n_obstacles!r}")
+    if not 0.0 <= stay_probability <= 1.0:
+        raise ConfigError(f"stay_probability must be in [0, 1], got {stay_probability!r}")
+
+
+def _planning(
+    algo: Any,
+    grid: GridMap,
+    goal: tuple[int, ...],
+    obstacles: list,
+    rng: np.random.Generator,
+    warm_start: bool,
+) -> Callable[[tuple[int, ...], np.ndarray | None], PlanResult]:
+    """``plan(from_cell, pheromone)``: a plan from *from_cell* around the obstacles where they
+    are now (*obstacles* is moved in place), warm-started with *pheromone* if *warm_start*."""
 
     def plan(from_cell: tuple[int, ...], pheromone: np.ndarray | None) -> PlanResult:
         dyn = grid.with_blocked([o for o in obstacles if o != from_cell and o != goal]) if obstacles else grid
@@ -275,9 +292,20 @@ def replan_dynamic(
             PlanningProblem(dyn, from_cell, goal), seed=rng, pheromone=pheromone if warm_start else None
         )
 
-    travelled, replans, waits, steps, trace, time_ms = _follow(
-        grid, start, goal, obstacles, plan, rng, stay_probability, max_steps
-    )
+    return plan
+
+
+def _result(
+    algo: Any,
+    goal: tuple[int, ...],
+    travelled: list,
+    replans: int,
+    waits: int,
+    steps: int,
+    trace: list,
+    time_ms: float,
+) -> ReplanningResult:
+    """The :class:`ReplanningResult` of a run of :func:`_follow`."""
     length = float(sum(math.dist(a, b) for a, b in zip(travelled[:-1], travelled[1:])))
     return ReplanningResult(
         success=travelled[-1] == goal,

@@ -253,38 +253,20 @@ def trajectory_from_path(
     >>> ref.collision_free, float(ref.v.max()), float(ref.t[-1]) == ref.duration
     (True, 0.5, True)
     """
-    for name, value in (
-        ("cell_size", cell_size),
-        ("v_max", v_max),
-        ("a_max", a_max),
-        ("omega_max", omega_max),
-        ("dt", dt),
-    ):
+    limits = dict(cell_size=cell_size, v_max=v_max, a_max=a_max, omega_max=omega_max, dt=dt)
+    for name, value in limits.items():
         require_positive(name, value)
     dedup, knots = _path_knots(path, waypoints, grid)
     org = np.asarray(origin, dtype=float)
     pts_all = np.asarray(dedup, dtype=float) * cell_size + org
     knots, pts, s_knots, spl, collision_free = _fit_collision_free(pts_all, knots, grid, cell_size, org)
-    return _time_parameterise(
-        spl,
-        s_knots[-1],
-        v_max,
-        a_max,
-        omega_max,
-        dt,
-        pts,
-        collision_free,
-        dict(
-            meta or {},
-            cell_size=cell_size,
-            v_max=v_max,
-            a_max=a_max,
-            omega_max=omega_max,
-            dt=dt,
-            path=[list(c) for c in dedup],
-            waypoints=[list(map(int, dedup[k])) for k in knots],
-        ),
+    info = dict(
+        meta or {},
+        **limits,
+        path=[list(c) for c in dedup],
+        waypoints=[list(map(int, dedup[k])) for k in knots],
     )
+    return _time_parameterise(spl, s_knots[-1], v_max, a_max, omega_max, dt, pts, collision_free, info)
 
 
 def _time_parameterise(
