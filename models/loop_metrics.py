@@ -18,6 +18,10 @@ stepped to ``r`` at t = 0 (step size ``Δ = r − y0``).  Definitions (the contr
 * **estimation errors** (ADRC loops): the peaks of ``|z_{ρ+1} − f|`` (total disturbance
   estimate against the true total disturbance) and ``|z_1 − y|``, over the whole run
   (start-up and the response to the step included).
+
+These are the figures of one set-point step of any SISO loop; the robot's trajectory-tracking
+metrics (pose errors along a moving reference, their steady-state and estimation windows)
+are :mod:`.metrics`.
 """
 
 from __future__ import annotations
