@@ -13,5 +13,10 @@ __all__: list[str] = []
 
 __getattr__ = moved_names(
     __name__,
-    dict.fromkeys(("SUMS", "numpy_sums", "native_sums", "sums_kernel"), "dmeda_ctrl.models._chunk_sums"),
+    {
+        "SUMS": "dmeda_ctrl.models._chunk_sums",
+        "numpy_sums": "dmeda_ctrl.models._chunk_sums",
+        "native_sums": "dmeda_ctrl.models._chunk_sums",
+        "sums_kernel": "dmeda_ctrl.models._chunk_sums",
+    },
 )
