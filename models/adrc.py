@@ -113,6 +113,20 @@ class ADRCLoop:
         The controlled state and the plant input it acts through.
     lie : casadi.Function
         ``adrc_output_derivatives(x_plant, p) -> (y, ẏ, …, y^(ρ−1))``.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> import dmeda_ctrl as dc
+    >>> x, v, F = ca.SX.sym("x"), ca.SX.sym("v"), ca.SX.sym("F")
+    >>> plant = dc.LagrangianSystem(x, v, kinetic=v**2, inputs=F).derive()    # a 2 kg mass
+    >>> loop = dc.adrc_controller(plant, "x", b0=0.5, controller_bandwidth=4.0)
+    >>> loop.gains, loop.relative_degree                  # (ω_c², 2 ω_c)
+    ((16.0, 8.0), 2)
+    >>> loop.output_layout.names
+    ('x', 'F', 'disturbance_estimate')
+    >>> loop.f                                            # the closed loop's ODE
+    Function(adrc_loop:(x[5],u,p[0])->(xdot[5]) SXFunction)
     """
 
     f: ca.Function
@@ -188,6 +202,8 @@ class ADRCLoop:
         Returns
         -------
         ADRCSimulation
+            The sample times, the closed-loop states and the outputs (output, control
+            input, disturbance estimate) at every step.
 
         Raises
         ------
@@ -322,12 +338,36 @@ def adrc_controller(
     Returns
     -------
     ADRCLoop
+        The closed loop ``(plant, ESO)`` with the reference ``<output>_ref`` as its first
+        input, and the Functions of its control law and outputs.
 
     Raises
     ------
     ModelError
         A Function that is not ``ode(x, u, p)``, unknown channels, no relative degree, an
         ESO of the wrong order, bad bandwidths.
+
+    See Also
+    --------
+    dmeda_ctrl.models.eso.design_eso : The observer designed here.
+    dmeda_ctrl.analysis.linearisation.linearise : Linearise the loop (``linearise(loop)``).
+    dmeda_ctrl.analysis.stability.stability : Eigenvalues of the linearised loop.
+
+    Examples
+    --------
+    Position control of a mass (2 kg) on a spring (8 N/m); the controller knows only the
+    nominal gain b0 = 1/m, the ESO estimates the spring force:
+
+    >>> import casadi as ca
+    >>> import dmeda_ctrl as dc
+    >>> x, v, F = ca.SX.sym("x"), ca.SX.sym("v"), ca.SX.sym("F")
+    >>> plant = dc.LagrangianSystem(x, v, kinetic=v**2, potential=4.0 * x**2, inputs=F).derive()
+    >>> loop = dc.adrc_controller(plant, "x", b0=0.5, controller_bandwidth=5.0)
+    >>> loop.states.names, loop.inputs.names
+    (('x', 'v', 'eso_z1', 'eso_z2', 'eso_z3'), ('x_ref',))
+    >>> run = loop.simulate(3.0, 0.01, u=[1.0])        # a unit step of the reference
+    >>> print(f"x = {run.states[-1, 0]:.3f} m, spring term estimate = {run.states[-1, 4]:.2f}")
+    x = 1.000 m, spring term estimate = -4.00
     """
     fn, found = _model_parts(ode)
     nx, nu, np_ = fn.numel_in(0), fn.numel_in(1), fn.numel_in(2)

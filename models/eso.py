@@ -442,12 +442,33 @@ def design_eso(
     Returns
     -------
     ESODesign
+        The gains, the observer ``eso(z, y, u) -> zdot`` and the names of its states (the
+        last one estimates the total disturbance f).
 
     Raises
     ------
     ModelError
         Order out of range, b0 zero or not finite, neither or both of bandwidth/beta,
         gains of the wrong count or not positive, bad ``fal`` settings.
+
+    See Also
+    --------
+    bandwidth_gains : The gains of one bandwidth ω_o.
+    dmeda_ctrl.models.adrc.adrc_controller : A loop that designs its ESO with this function.
+    dmeda_ctrl.analysis.observer.analyse_observer : Poles, margins and square-wave test of a design.
+
+    Examples
+    --------
+    A third-order ESO (a second-order channel) with all poles at −ω_o = −10 rad/s:
+
+    >>> import dmeda_ctrl as dc
+    >>> eso = dc.design_eso(3, b0=2.0, bandwidth=10.0)
+    >>> eso.beta                                     # C(3, i) ω_o^i
+    (30.0, 300.0, 1000.0)
+    >>> eso.states.names
+    ('z1', 'z2', 'z3')
+    >>> eso.characteristic_polynomial().tolist()      # (s + 10)³
+    [1.0, 30.0, 300.0, 1000.0]
     """
     n = require_int("order", order, 2, MAX_ESO_ORDER, ModelError)
     gain = require_finite("b0", b0, ModelError)

@@ -213,6 +213,27 @@ class LagrangianSystem:
         the independent entries of ``dq`` (partitioning) or ``nu_1, …`` (given S).
     units : mapping of str to str, optional
         Units of the signals by name (states, inputs, parameters), e.g. ``{"x": "m"}``.
+
+    See Also
+    --------
+    dmeda_ctrl.models.mechanics.MechanicalModel : The derived equations (:meth:`derive`).
+    dmeda_ctrl.models.adrc.adrc_controller : Close a loop around the derived model.
+    dmeda_ctrl.analysis.linearisation.linearise : Linearise it at an operating point.
+    dmeda_ctrl.fmu.export.export_model : Export it as an FMU.
+
+    Examples
+    --------
+    A mass of 2 kg on a spring of 8 N/m, pushed by a force F:
+
+    >>> import casadi as ca
+    >>> import dmeda_ctrl as dc
+    >>> x, v, F = ca.SX.sym("x"), ca.SX.sym("v"), ca.SX.sym("F")
+    >>> system = dc.LagrangianSystem(x, v, kinetic=0.5 * 2.0 * v**2, potential=0.5 * 8.0 * x**2, inputs=F)
+    >>> model = system.derive()
+    >>> model.states.names, model.inputs.names
+    (('x', 'v'), ('F',))
+    >>> model.ode()([1.0, 0.0], [0.0], []).full().ravel().tolist()   # at x = 1 m: a = -k x / m
+    [0.0, -4.0]
     """
 
     def __init__(
@@ -355,6 +376,8 @@ class LagrangianSystem:
         Returns
         -------
         MechanicalModel
+            The mass, Coriolis and gravity terms, the reduced dynamics and the ODE
+            (:meth:`MechanicalModel.ode`) with the state/input/parameter names.
 
         Raises
         ------

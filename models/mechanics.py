@@ -106,6 +106,26 @@ class MechanicalModel:
     states, inputs, parameters : Layout
         Names (and parameter defaults) of ``x = (q, q̇)`` or ``(q, ν)`` (groups
         :data:`STATE_GROUPS`), ``u`` and ``p``.
+
+    See Also
+    --------
+    dmeda_ctrl.models.lagrange.LagrangianSystem : Builds it (``LagrangianSystem.derive``).
+
+    Examples
+    --------
+    A pendulum of length 1 m, mass 1 kg and a torque input:
+
+    >>> import casadi as ca
+    >>> import dmeda_ctrl as dc
+    >>> th, w, tau = ca.SX.sym("theta"), ca.SX.sym("omega"), ca.SX.sym("tau")
+    >>> model = dc.LagrangianSystem(th, w, kinetic=0.5 * w**2, potential=-9.81 * ca.cos(th), inputs=tau).derive()
+    >>> model.states.names
+    ('theta', 'omega')
+    >>> matrices = ca.Function("m", [th], [model.M, model.G])
+    >>> [float(value) for value in matrices(0.1)]        # M = m l², G = ∂V/∂θ = g sin θ
+    [1.0, 0.979...]
+    >>> float(model.ode()([0.1, 0.0], [0.0], [])[1])    # released at rest: θ̈ = -g sin θ
+    -0.979...
     """
 
     q: ca.SX
