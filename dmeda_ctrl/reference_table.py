@@ -137,6 +137,20 @@ class ReferenceTable:
         Free-form metadata (limits, source path, planner...).
     name : str
         Short name of the reference.
+
+    See Also
+    --------
+    dmeda_ctrl.models.reference.load_reference : A file as a reference of the closed loop.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> table = dc.ReferenceTable(t=[0, 1, 2], x=[0, 0.5, 1], y=[0, 0, 0], theta=[0, 0, 0],
+    ...                           v=[0.5, 0.5, 0.5], omega=[0, 0, 0])
+    >>> table.duration, table.dv.tolist()                 # dv from finite differences of v
+    (2.0, [0.0, 0.0, 0.0])
+    >>> table.values().shape
+    (3, 7)
     """
 
     t: np.ndarray
@@ -182,6 +196,7 @@ class ReferenceTable:
         Returns
         -------
         ndarray
+            One row per sample time: x, y, θ, v, ω, v̇, ω̇.
         """
         return np.column_stack([getattr(self, k) for k in SERIES_KEYS[1:]])
 
@@ -191,6 +206,7 @@ class ReferenceTable:
         Returns
         -------
         dict
+            File key -> ndarray (N,).
         """
         return {k: getattr(self, k) for k in SERIES_KEYS}
 
@@ -200,6 +216,7 @@ class ReferenceTable:
         Returns
         -------
         dict
+            The ``format``/``version`` header, the series as lists, ``meta`` and ``name``.
         """
         return {
             "format": REFERENCE_FORMAT,
@@ -306,5 +323,6 @@ class ReferenceTable:
         Returns
         -------
         Path
+            The file written.
         """
         return atomic_write_text(path, dumps_json(self.to_mapping()) + "\n")

@@ -378,6 +378,24 @@ def simulate_batch(
     Returns
     -------
     BatchResult
+        Per run: the parameter vector, every metric (NaN where the run diverged), the
+        divergence flag and message, the noise seed and the optional traces.
+
+    See Also
+    --------
+    dmeda_ctrl.models.simulate.simulate : One run with its full time series.
+    dmeda_ctrl.analysis.robustness.robustness_study : Monte Carlo over parameter distributions.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> loop = dc.closed_loop(reference="line")
+    >>> batch = dc.simulate_batch(loop, [{"mass": 10.0}, {"mass": 14.0}], 0.5, dt=0.002,
+    ...                           initial_offset=0.1, threads=1)
+    >>> batch.parameters[:, loop.parameters.names.index("mass")].tolist()
+    [10.0, 14.0]
+    >>> batch.diverged.tolist(), batch.metrics["position_error_max"].round(2).tolist()
+    ([False, False], [0.1, 0.1])
     """
     params = parameter_matrix(loop, parameters)
     n = params.shape[0]

@@ -171,6 +171,14 @@ class ClosedLoopOptions:
         What the delay acts on: the wheel torques (actuation delay, default) or the
         kinematic command ``(V_c, V̇_c)`` on its way to the velocity controller (a drive
         that receives velocity set-points late).
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> options = dc.ClosedLoopOptions(torque_limit=5.0, delay=0.01, pade_order=1)
+    >>> loop = dc.closed_loop(options=options)
+    >>> loop.states.names[-2:]                    # one Padé state per delayed torque
+    ('delay_tau_r_1', 'delay_tau_l_1')
     """
 
     torque_limit: float | None = None
@@ -264,6 +272,17 @@ class ClosedLoop:
     controller : VelocityControllerModel
     options : ClosedLoopOptions
     config : Config
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> loop = dc.closed_loop(reference=dc.line_reference(speed=0.5))
+    >>> x0 = loop.x0(0.1)                         # 0.1 m beside the line
+    >>> x0[:3].tolist()
+    [0.0, 0.1, 0.0]
+    >>> p = loop.parameter_vector(mass=12.0)      # the defaults with one value changed
+    >>> loop.f(x0, loop.t0, p).shape              # the state derivative
+    (9, 1)
     """
 
     f: ca.Function
@@ -643,6 +662,23 @@ def closed_loop(
     Returns
     -------
     ClosedLoop
+        The loop's Functions (``f(x, t, p)``, outputs, the cut-open core), its state and
+        parameter layouts with defaults, and the parts it was built from.
+
+    See Also
+    --------
+    dmeda_ctrl.models.simulate.simulate : Simulate the loop.
+    dmeda_ctrl.models.batch.simulate_batch : Many parameter sets at once.
+    dmeda_ctrl.fmu.export.export_closed_loop_fmu : The loop as one FMU.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> loop = dc.closed_loop(reference="line")
+    >>> loop.states.names
+    ('x', 'y', 'theta', 'v', 'omega', 'z1_v', 'z1_omega', 'z2_v', 'z2_omega')
+    >>> loop.parameters.names[:3]
+    ('mass', 'inertia', 'wheel_radius')
     """
     config = config or default_config()
     reference = _as_reference(reference)

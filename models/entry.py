@@ -269,6 +269,8 @@ def resolve_model(
     Returns
     -------
     ModelLoop
+        The closed loop and the operating point (state, loop inputs, parameters) it is
+        analysed at; for the robot only its configuration.
 
     Raises
     ------
@@ -276,6 +278,21 @@ def resolve_model(
         Unknown name, a failing or wrong model file, unknown channels or parameters,
         parameters without values, a point that is not an equilibrium (without *trim*) or
         that no constant control input holds (with *trim*).
+
+    See Also
+    --------
+    model_names : The built-in model names.
+    dmeda_ctrl.models.adrc.adrc_controller : How a model's loop is closed.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> from dmeda_ctrl.models.entry import resolve_model
+    >>> resolved = resolve_model("cartpole")
+    >>> resolved.loop.states.names[:4], resolved.trimmed
+    (('x', 'theta', 'dx', 'dtheta'), False)
+    >>> dc.stability(dc.linearise(resolved.loop, resolved.x0, resolved.u0, resolved.p0)).verdict
+    'stable'
     """
     parameters = dict(parameters or {})
     if model == "robot":

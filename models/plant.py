@@ -267,6 +267,22 @@ def plant_model(params: RobotParameters | None = None) -> PlantModel:
     Returns
     -------
     PlantModel
+        The robot's ODE ``f(x, u, p)`` (states x, y, θ, v, ω; wheel torques in), its
+        disturbance Functions, layouts and parameter defaults.
+
+    See Also
+    --------
+    dmeda_ctrl.models.closed_loop.closed_loop : The plant with the tracking controller.
+    dmeda_ctrl.fmu.export.export_plant_fmu : The plant as an FMU.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> plant = dc.plant_model()
+    >>> plant.states.names
+    ('x', 'y', 'theta', 'v', 'omega')
+    >>> plant.f
+    Function(...)
     """
     params = params or RobotParameters()
     x, u, p, w = PLANT_STATES.sym(), PLANT_INPUTS.sym(), PLANT_PARAMETERS.sym(), PLANT_DISTURBANCES.sym()

@@ -235,6 +235,19 @@ def line_reference(
     Returns
     -------
     Reference
+        The reference trajectory: its CasADi Function of t (pose, velocities and their
+        derivatives), its start time and duration.
+
+    See Also
+    --------
+    line_reference, circle_reference, load_reference
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> ref = dc.line_reference(speed=0.5, heading=0.0)
+    >>> ref.evaluate(2.0)[:4].tolist()             # x, y, θ, v at t = 2 s
+    [1.0, 0.0, 0.0, 0.5]
     """
     speed = _finite("speed", speed)
     heading = _finite("heading", heading)
@@ -273,6 +286,21 @@ def circle_reference(
     Returns
     -------
     Reference
+        The reference trajectory: its CasADi Function of t (pose, velocities and their
+        derivatives), its start time and duration.
+
+    See Also
+    --------
+    line_reference, circle_reference, load_reference
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> ref = dc.circle_reference(radius=2.0, speed=0.5)
+    >>> ref.evaluate(0.0)[:3].tolist()             # starts at (0, -R), heading 0
+    [0.0, -2.0, 0.0]
+    >>> float(ref.evaluate(0.0)[4])                # ω_r = v / R
+    0.25
     """
     radius = require_positive("radius", radius, ReferenceFileError)
     speed = _finite("speed", speed)
@@ -397,11 +425,30 @@ def load_reference(path: str | os.PathLike[str], method: str = "interpolant") ->
     Returns
     -------
     Reference
+        The trajectory of the file, interpolated between its samples.
 
     Raises
     ------
     ReferenceFileError
         Unreadable file, malformed JSON, unknown/missing fields, bad samples.
+
+    See Also
+    --------
+    dmeda_ctrl.reference_table.ReferenceTable : The file's samples (``ReferenceTable.save``).
+    line_reference, circle_reference
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import dmeda_ctrl as dc
+    >>> table = dc.ReferenceTable(t=[0, 1, 2], x=[0, 0.5, 1], y=[0, 0, 0], theta=[0, 0, 0],
+    ...                           v=[0.5, 0.5, 0.5], omega=[0, 0, 0])
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = pathlib.Path(folder) / "line.json"
+    ...     _ = table.save(path)
+    ...     ref = dc.load_reference(path)
+    >>> round(float(ref.evaluate(1.5)[0]), 6)      # x between the samples
+    0.75
     """
     return reference_from_table(ReferenceTable.load(path), method=method)
 

@@ -80,6 +80,23 @@ class SimulationResult:
         :func:`~.metrics.tracking_metrics` of the run.
     meta : dict
         Method, dt, seed, effective delay, controller, reference, disturbance, ...
+
+    See Also
+    --------
+    dmeda_ctrl.models.simulate.simulate : Produces it.
+    dmeda_ctrl.models.metrics.tracking_metrics : The metrics.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> result = dc.simulate(dc.closed_loop(reference="line"), 0.2, dt=0.002, compile=False)
+    >>> result.state_names[:5]
+    ('x', 'y', 'theta', 'v', 'omega')
+    >>> float(result.state("v")[0])                       # starts at the reference speed
+    0.5
+    >>> columns = result.columns()                    # the CSV columns by name
+    >>> list(columns)[0], columns["position_error"].shape
+    ('t', (101,))
     """
 
     t: np.ndarray
@@ -106,6 +123,7 @@ class SimulationResult:
         Returns
         -------
         ndarray
+            The column of :attr:`states` for that state, one value per sample time.
         """
         if name not in self.state_names:
             raise ModelError(f"unknown state {name!r}; states: {', '.join(self.state_names)}")
@@ -127,6 +145,8 @@ class SimulationResult:
         Returns
         -------
         dict
+            JSON-ready: the metrics by name, ``meta``, and with *series* every column as a
+            list.
         """
         out: dict[str, Any] = dict(self.metrics.to_dict())
         out["meta"] = dict(self.meta)
@@ -140,6 +160,7 @@ class SimulationResult:
         Returns
         -------
         dict
+            Column name -> ndarray (N,), ``t`` first.
         """
         cols = {"t": self.t}
         cols.update({n: self.states[:, i] for i, n in enumerate(self.state_names)})
@@ -163,6 +184,7 @@ class SimulationResult:
         Returns
         -------
         Path
+            The file written.
         """
         every = max(1, int(every))
         cols = self.columns()
@@ -182,6 +204,7 @@ class SimulationResult:
         Returns
         -------
         matplotlib.figure.Figure
+            The figure (also written to *path* when given).
         """
         from .plots import save_figure, tracking_figure  # matplotlib loads only when a figure is drawn
 

@@ -281,6 +281,8 @@ def simulate(
     Returns
     -------
     SimulationResult
+        The time series (states, reference, commands, torques, disturbance estimate,
+        errors), the tracking metrics of the run and its metadata.
 
     Raises
     ------
@@ -289,6 +291,25 @@ def simulate(
     DivergenceError, SimulationError
         Diverged / unstable fixed step (one line with time and reason); CVODES failed or
         exceeded its budget.
+
+    See Also
+    --------
+    dmeda_ctrl.models.closed_loop.closed_loop : Build the loop.
+    dmeda_ctrl.models.batch.simulate_batch : One run per parameter set.
+    dmeda_ctrl.fmu.master.cosimulate : The same loop with the plant as an FMU.
+
+    Examples
+    --------
+    Start 0.1 m beside a straight line and watch the error shrink (``compile=False`` skips
+    the native build, which a one-second run does not repay):
+
+    >>> import dmeda_ctrl as dc
+    >>> loop = dc.closed_loop(reference="line")
+    >>> result = dc.simulate(loop, 1.0, dt=0.002, initial_offset=0.1, compile=False)
+    >>> float(result.t[-1]), result.states.shape
+    (1.0, (501, 9))
+    >>> print(f"{result.metrics.position_error_max:.2f} m -> {result.metrics.position_error_final:.3f} m")
+    0.10 m -> 0.019 m
     """
     duration, dt, n_steps = check_run(duration, dt, method, loop.options.delay)
     if delay_method not in DELAY_METHODS:
