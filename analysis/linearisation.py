@@ -522,6 +522,35 @@ def linearise(
     AnalysisError
         A Function without inputs ``x``, ``u``, ``p``, a point of the wrong size, unknown
         output names, or a point that is not an equilibrium.
+
+    See Also
+    --------
+    linearise_function : The Jacobians of any Function, with their operating point.
+    finite_difference_jacobians : The independent numerical cross-check.
+    dmeda_ctrl.analysis.stability.stability : Eigenvalues of the result.
+    dmeda_ctrl.analysis.stability.stability_margins : Margins of a loop transfer function.
+
+    Examples
+    --------
+    A damped mass-spring (m = 2 kg, k = 8 N/m, c = 1 N·s/m) at rest:
+
+    >>> import casadi as ca
+    >>> import dmeda_ctrl as dc
+    >>> x, v, F = ca.SX.sym("x"), ca.SX.sym("v"), ca.SX.sym("F")
+    >>> model = dc.LagrangianSystem(x, v, kinetic=v**2, potential=4.0 * x**2,
+    ...                             dissipation=0.5 * v**2, inputs=F).derive()
+    >>> sys = dc.linearise(model)
+    >>> sys.A.tolist(), sys.B.ravel().tolist()
+    ([[0.0, 1.0], [-4.0, -0.5]], [0.0, 0.5])
+    >>> sys.state_labels, sys.input_labels
+    (['x', 'v'], ['F'])
+
+    Away from an equilibrium the drift would be dropped silently, so it is refused:
+
+    >>> dc.linearise(model, x0=[1.0, 0.0])
+    Traceback (most recent call last):
+    ...
+    dmeda_ctrl.errors.AnalysisError: ...not an equilibrium...
     """
     fn, layouts = model_function(ode)
     names = _io_names(fn, "in")

@@ -280,6 +280,7 @@ class LoopAnalysis:
         Returns
         -------
         ChannelLoop
+            The channel's loop transfer function and its margins.
         """
         for c in self.channels:
             if c.channel == name:
@@ -457,6 +458,23 @@ def loop_analysis(
     Returns
     -------
     LoopAnalysis
+        One :class:`ChannelLoop` per cut channel (loop transfer function, margins,
+        sensitivity peaks and bandwidths), the closed loop and whether it is stable.
+
+    See Also
+    --------
+    dmeda_ctrl.analysis.stability.stability_margins : The margins of one loop.
+    dmeda_ctrl.analysis.observer.analyse_observer : The observer alone.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> analysis = dc.loop_analysis(v_ref=0.5)         # the paper's robot and gains
+    >>> [loop.channel for loop in analysis.channels], analysis.stable
+    (['v', 'omega'], True)
+    >>> v = analysis.channel("v")
+    >>> print(f"PM {v.phase_margin_deg:.0f} deg, Ms {v.Ms:.2f}")
+    PM 80 deg, Ms 1.00
     """
     if coordinates not in _CHANNELS:
         raise AnalysisError(f"coordinates must be one of {sorted(_CHANNELS)}, got {coordinates!r}")

@@ -228,6 +228,25 @@ def analyse_observer(
         (``design.to_gains()``): it is analysed in closed form as those gains, which
         ``gains`` holds (and ``design`` the design).  Any other design goes through
         :func:`~.observer_order.analyse_design` (``gains`` is None).
+
+    See Also
+    --------
+    dmeda_ctrl.models.eso.design_eso : An observer of any order.
+    sweep_gains : The same numbers over a grid of gains.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> result = dc.analyse_observer(dc.ESOGains(beta1=80.0, beta2=1600.0))
+    >>> result.poles.real.tolist(), result.damping            # s² + β1 s + β2 = (s + 40)²
+    ([-40.0, -40.0], 1.0)
+    >>> print(f"2 % settling {result.settling_time_2pct_s:.3f} s")
+    2 % settling 0.147 s
+
+    Sampled with forward Euler at T = 1 ms the fast pole maps to ``1 - 40 T``:
+
+    >>> round(dc.analyse_observer(dc.ESOGains(), sample_time=0.001).discrete_pole_radius, 6)
+    0.96
     """
     if isinstance(gains, ESODesign):
         if gains.order == 2 and gains.alpha[0] == 1.0:

@@ -749,6 +749,25 @@ def write_report(
     ------
     OutputPathError
         *out_dir* may not be written (checked before any work).
+
+    See Also
+    --------
+    dmeda_ctrl.analysis.loops.loop_analysis : The loop margins the report shows.
+    dmeda_ctrl.analysis.observer.analyse_observer : The observer analysis the report shows.
+
+    Examples
+    --------
+    The quick report without the time-domain simulations (a few seconds):
+
+    >>> import tempfile, pathlib
+    >>> import dmeda_ctrl as dc
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     report = dc.write_report(pathlib.Path(folder) / "report", quick=True, simulate_square=False)
+    ...     written = sorted(path.name for path in report.files)
+    >>> written
+    ['report.html', 'summary.json']
+    >>> report.summary["stable"]
+    True
     """
     t0 = time.perf_counter()
     final = check_output_directory(out_dir, force)

@@ -363,6 +363,29 @@ def robustness_study(
     Returns
     -------
     RobustnessResult
+        Every run's parameters, metrics and divergence (``batch``), the distributions and
+        design it was drawn with, and the run's metadata; :meth:`RobustnessResult.summary`
+        condenses it.
+
+    See Also
+    --------
+    dmeda_ctrl.models.batch.simulate_batch : The runs, for given parameter sets.
+    worst_case_search : The worst parameter set, found by an optimiser.
+
+    Examples
+    --------
+    Four runs with the mass drawn uniformly in [9, 11] kg (a Latin hypercube):
+
+    >>> import dmeda_ctrl as dc
+    >>> from dmeda_ctrl.analysis.robustness import LoopSpec
+    >>> study = dc.robustness_study(LoopSpec(reference="line"), ["mass=uniform(9,11)"], runs=4,
+    ...                             duration=0.2, dt=0.002, seed=1)
+    >>> summary = study.summary()
+    >>> summary["runs"], summary["diverged"], summary["distributions"]
+    (4, 0, {'mass': 'uniform(9, 11)'})
+    >>> masses = study.batch.parameters[:, study.batch.parameter_names.index("mass")]
+    >>> bool(((9 <= masses) & (masses <= 11)).all())
+    True
     """
     loop = spec.build()
     dists = (

@@ -283,6 +283,22 @@ def stability(model: Any, tol: float = 1e-9, lyapunov: bool = True) -> Stability
     StabilityResult
         With the state names of a named model (``state_names`` or python-control's
         ``state_labels``).
+
+    See Also
+    --------
+    stability_margins : Gain, phase and delay margins of a loop.
+    dmeda_ctrl.analysis.linearisation.linearise : A model's state-space form.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> result = dc.stability([[0.0, 1.0], [-4.0, -0.5]])     # a damped oscillator
+    >>> result.verdict, round(result.min_damping, 3)
+    ('stable', 0.125)
+    >>> result.natural_frequencies.round(6).tolist()          # √(k/m) = 2 rad/s
+    [2.0, 2.0]
+    >>> dc.stability([[0.0, 1.0], [4.0, 0.0]]).verdict
+    'unstable'
     """
     A = state_matrix(model)
     if A.shape[0] == 0:
@@ -537,11 +553,30 @@ def stability_margins(
     Returns
     -------
     MarginResult
+        The margins with their crossover frequencies, the delay and stability (``1/‖S‖∞``)
+        margins, and whether the closed loop ``L/(1 + L)`` is stable (from its poles, not
+        from the margins).
 
     Raises
     ------
     AnalysisError
         Not a python-control system, or an unknown / ambiguous channel.
+
+    See Also
+    --------
+    stability : Eigenvalues of the closed loop.
+    dmeda_ctrl.analysis.loops.loop_analysis : The robot's loops cut one channel at a time.
+
+    Examples
+    --------
+    >>> import control as ct
+    >>> import dmeda_ctrl as dc
+    >>> margins = dc.stability_margins(ct.tf([10.0], [1.0, 2.0, 0.0]))    # L = 10 / (s (s + 2))
+    >>> print(f"PM {margins.phase_margin_deg:.1f} deg at {margins.gain_crossover_rad_s:.2f} rad/s, "
+    ...       f"delay margin {margins.delay_margin_s:.3f} s")
+    PM 34.9 deg at 2.86 rad/s, delay margin 0.213 s
+    >>> margins.gain_margin, margins.closed_loop_stable                   # phase never reaches -180
+    (inf, True)
     """
     import control
 

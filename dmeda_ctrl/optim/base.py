@@ -481,6 +481,21 @@ def minimize(
     Returns
     -------
     OptimizeResult
+        The best point and its value, the evaluations and iterations spent and the criterion
+        that stopped the run.
+
+    See Also
+    --------
+    optimizer : The algorithm objects (ask/tell) behind this function.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmeda_ctrl as dc
+    >>> result = dc.minimize(lambda x: float(np.sum((x - 1.0) ** 2)), [-5, -5], [5, 5],
+    ...                      max_evaluations=2000, seed=1)
+    >>> result.x_best.round(3).tolist(), result.evaluations, result.stop_reason
+    ([1.0, 1.0], 2000, 'max_evaluations')
     """
     prob = custom_problem(fn, lower, upper, vectorized=vectorized)
     t = from_mapping(Termination, term, where="termination", max_evaluations=max_evaluations)
