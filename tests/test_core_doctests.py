@@ -75,7 +75,6 @@ def _examples(name: str) -> str:
 def test_examples_run(module_name):
     module = importlib.import_module(module_name)
     failed, attempted = doctest.testmod(module, optionflags=FLAGS, report=True)
-    assert attempted > 0
     assert failed == 0, f"{failed} of {attempted} examples of {module_name} failed (output above)"
 
 

@@ -244,6 +244,20 @@ class FMUBlock(Block):
         Interface to use (``auto`` prefers CS).
     handle : FMUHandle, optional
         An already opened FMU (then *path* is only used for messages).
+
+    See Also
+    --------
+    dmeda_ctrl.fmu.system.System : Where blocks are connected and run.
+    dmeda_ctrl.fmu.native.NativeBlock : A CasADi Function as a block.
+
+    Examples
+    --------
+    (Skipped by the doctest run, it needs an FMU; see :func:`~dmeda_ctrl.fmu.export.export_model`.)
+
+    >>> import dmeda_ctrl as dc
+    >>> plant = dc.FMUBlock("plant", "plant.fmu")                              # doctest: +SKIP
+    >>> plant.inputs[:2]                                                      # doctest: +SKIP
+    ['tau_r', 'tau_l']
     """
 
     kind = "fmu"

@@ -81,6 +81,8 @@ def export_model(
     Returns
     -------
     ExportResult
+        Where the FMU was written, its FMI version, interface, identifier and variables, and
+        the problems the validation found (none: the export succeeded).
 
     Raises
     ------
@@ -88,6 +90,29 @@ def export_model(
         Bad model, names, units or arguments (one line naming the argument).
     FMUError
         Compilation or validation failed.
+
+    See Also
+    --------
+    export_plant_fmu, export_closed_loop_fmu : The robot's plant and closed loop.
+    dmeda_ctrl.fmu.simulate.simulate_with_fmpy : Simulate the FMU with FMPy.
+    dmeda_ctrl.fmu.system.System : Co-simulate it with other blocks.
+
+    Examples
+    --------
+    A 2 kg mass on an 8 N/m spring released at x = 1 m, exported (compiled with the C
+    compiler, about a second) and simulated by FMPy: ``x(t) = cos(2 t)``.
+
+    >>> import casadi as ca, math, pathlib, tempfile
+    >>> import dmeda_ctrl as dc
+    >>> x, v, F = ca.SX.sym("x"), ca.SX.sym("v"), ca.SX.sym("F")
+    >>> model = dc.LagrangianSystem(x, v, kinetic=v**2, potential=4.0 * x**2, inputs=F).derive()
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     fmu = dc.export_model(model, pathlib.Path(folder) / "spring.fmu", start={"x": 1.0})
+    ...     table = dc.simulate_with_fmpy(fmu.path, duration=1.0, step=0.01)
+    >>> fmu.fmi, fmu.interface, fmu.variables, fmu.problems
+    (3, 'me', ('x', 'v', 'F'), ())
+    >>> bool(abs(table["x"][-1] - math.cos(2.0)) < 1e-6)
+    True
     """
     spec = model_spec(
         ode,
@@ -140,6 +165,22 @@ def export_plant_fmu(
     Returns
     -------
     ExportResult
+        Where the FMU was written, its FMI version, interface and variables, and the
+        validation's problems (none: success).
+
+    See Also
+    --------
+    export_model : Any CasADi model.
+    dmeda_ctrl.fmu.master.cosimulate : The robot's controller with this FMU as its plant.
+
+    Examples
+    --------
+    (Skipped by the doctest run, which compiles one FMU only: see :func:`export_model`.)
+
+    >>> import dmeda_ctrl as dc
+    >>> fmu = dc.export_plant_fmu("plant.fmu")                              # doctest: +SKIP
+    >>> fmu.kind, fmu.interface                                             # doctest: +SKIP
+    ('plant', 'me')
     """
     spec = plant_spec(params, initial_state)
     return export_spec(spec, path, fmi=fmi, interface=interface, kind="plant", fixed_step=fixed_step)
@@ -207,6 +248,21 @@ def export_closed_loop_fmu(
     Returns
     -------
     ExportResult
+        Where the FMU was written, its FMI version, interface and variables, and the
+        validation's problems (none: success).
+
+    See Also
+    --------
+    dmeda_ctrl.models.closed_loop.closed_loop : The loop exported.
+    export_plant_fmu : The plant alone.
+
+    Examples
+    --------
+    (Skipped by the doctest run, which compiles one FMU only: see :func:`export_model`.)
+
+    >>> import dmeda_ctrl as dc
+    >>> fmu = dc.export_closed_loop_fmu("loop.fmu", reference="line", stop_time=5.0)  # doctest: +SKIP
+    >>> table = dc.simulate_with_fmpy(fmu.path)                                      # doctest: +SKIP
     """
     loop = loop or build_closed_loop(reference, config, disturbance)
     spec = closed_loop_spec(loop, x0=x0, stop_time=stop_time)

@@ -271,6 +271,21 @@ def cosimulate(
     DivergenceError
         When :func:`check_divergence` rejects the run (non-finite values, a position error or
         speeds beyond the monitor's bounds, exponential growth).
+
+    See Also
+    --------
+    dmeda_ctrl.models.simulate.simulate : The same loop simulated natively.
+    dmeda_ctrl.fmu.export.export_plant_fmu : A plant FMU to co-simulate.
+
+    Examples
+    --------
+    (Skipped by the doctest run, it needs a plant FMU.)
+
+    >>> import dmeda_ctrl as dc
+    >>> plant = dc.export_plant_fmu("plant.fmu")                               # doctest: +SKIP
+    >>> result = dc.cosimulate(plant.path, duration=2.0, step=0.001)           # doctest: +SKIP
+    >>> result.meta["coupling"]                                               # doctest: +SKIP
+    'zoh'
     """
     duration, step, loop, x0, p = _inputs(duration, step, coupling, loop, reference, config, x0, p)
     names = resolve_mapping(mapping)

@@ -52,6 +52,25 @@ class NativeBlock(Block):
         How the states advance over a communication step with the inputs held: one RK4
         step (the ODE with held inputs, accurately) or one forward-Euler step (the
         sampled-data controller a digital implementation runs).
+
+    See Also
+    --------
+    dmeda_ctrl.fmu.system.System : Where blocks are connected and run.
+
+    Examples
+    --------
+    The spring-mass ``ẍ = (F − 8x)/2`` released at x = 1 m, alone in a system:
+
+    >>> import casadi as ca
+    >>> import dmeda_ctrl as dc
+    >>> x, u, t, p = ca.SX.sym("x", 2), ca.SX.sym("F"), ca.SX.sym("t"), ca.SX.sym("p", 0)
+    >>> spring = ca.Function("spring", [x, u, t, p], [x[0], ca.vertcat(x[1], (u - 8 * x[0]) / 2)])
+    >>> plant = dc.NativeBlock("plant", spring, inputs=["F"], outputs=["x"], states=["x", "v"],
+    ...                        x0=[1.0, 0.0])
+    >>> with dc.System([plant], []) as system:
+    ...     result = system.run(1.0, 0.01)
+    >>> round(float(result.outputs["plant.x"][-1]), 6)    # cos(2 t) at t = 1 s
+    -0.416147
     """
 
     kind = "native"

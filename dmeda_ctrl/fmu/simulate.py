@@ -194,6 +194,21 @@ def simulate_with_fmpy(
     ------
     DivergenceError
         When the result holds NaN/inf.
+
+    See Also
+    --------
+    dmeda_ctrl.fmu.export.export_model : Export a model to simulate (its example calls this
+        function on the FMU it builds).
+    dmeda_ctrl.fmu.system.System : Several FMUs and native blocks together.
+
+    Examples
+    --------
+    (Skipped here, it needs an FMU; :func:`~dmeda_ctrl.fmu.export.export_model` runs it.)
+
+    >>> import dmeda_ctrl as dc
+    >>> table = dc.simulate_with_fmpy("spring.fmu", duration=1.0, step=0.01)    # doctest: +SKIP
+    >>> table.dtype.names                                                      # doctest: +SKIP
+    ('time', 'x', 'v')
     """
     _check_arguments(duration, step, tolerance, timeout, solver)
     iface = str(interface).upper() if str(interface).lower() != "auto" else "auto"

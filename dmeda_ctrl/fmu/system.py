@@ -110,6 +110,13 @@ class SystemOptions:
         Wall-time limit of a run [s].
     sequence : tuple of str
         Gauss–Seidel order of the instances (default: the order of the blocks).
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> options = dc.SystemOptions(order="gauss-seidel", sequence=("plant", "ctrl"))
+    >>> options.coupling, options.solver
+    ('zoh', 'rk4')
     """
 
     order: str = "jacobi"
@@ -205,6 +212,33 @@ class System:
         ``"instance.name" -> value`` (lists for arrays), set before initialisation.
     options : SystemOptions, optional
         Master options.
+
+    See Also
+    --------
+    SystemOptions : How the blocks are advanced.
+    dmeda_ctrl.fmu.native.NativeBlock, dmeda_ctrl.fmu.blocks.FMUBlock : The blocks.
+    dmeda_ctrl.fmu.systemfile.load_system : A system from a TOML or SSP file.
+
+    Examples
+    --------
+    A mass-spring plant and a proportional controller ``F = -kp x``, two native blocks
+    (FMUBlocks connect the same way):
+
+    >>> import casadi as ca
+    >>> import dmeda_ctrl as dc
+    >>> x, u, t, p = ca.SX.sym("x", 2), ca.SX.sym("F"), ca.SX.sym("t"), ca.SX.sym("p", 0)
+    >>> spring = ca.Function("spring", [x, u, t, p], [x[0], ca.vertcat(x[1], (u - 8 * x[0]) / 2)])
+    >>> plant = dc.NativeBlock("plant", spring, inputs=["F"], outputs=["x"], states=["x", "v"],
+    ...                        x0=[1.0, 0.0])
+    >>> e, none, kp = ca.SX.sym("e"), ca.SX.sym("s", 0), ca.SX.sym("kp")
+    >>> law = ca.Function("p_control", [none, e, t, kp], [-kp * e, none])
+    >>> controller = dc.NativeBlock("ctrl", law, inputs=["x"], outputs=["F"], states=[],
+    ...                             parameters=["kp"], p0=[8.0])
+    >>> with dc.System([plant, controller], [("plant.x", "ctrl.x"), ("ctrl.F", "plant.F")]) as system:
+    ...     result = system.run(1.0, 0.001)
+    >>> x_end = result.outputs["plant.x"][-1]        # ẍ = -(8 + 8) x / 2: x = cos(√8 t)
+    >>> round(float(x_end), 2), result.complete
+    (-0.95, True)
     """
 
     def __init__(
@@ -336,6 +370,8 @@ class System:
         Returns
         -------
         SystemResult
+            The communication times, every block output and native state at those times, and
+            how the run ended.
         """
         duration = require_positive("duration", duration, error=FMUInputError)
         step = require_positive("step", step, error=FMUInputError)

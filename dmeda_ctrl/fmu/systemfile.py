@@ -245,6 +245,24 @@ def load_system(
     -------
     tuple
         ``(system, simulation defaults)`` — the ``[simulation]`` table (step, duration, ...).
+
+    See Also
+    --------
+    dmeda_ctrl.fmu.system.System : What is built.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import dmeda_ctrl as dc
+    >>> lines = ["[blocks]", 'ctrl = { kind = "dmeda-controller", reference = "line" }',
+    ...          "[simulation]", "step = 0.01", "duration = 1.0"]
+    >>> text = "\\n".join(lines)
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = pathlib.Path(folder) / "system.toml"
+    ...     _ = path.write_text(text)
+    ...     system, defaults = dc.load_system(path)
+    >>> list(system.blocks), defaults
+    (['ctrl'], {'step': 0.01, 'duration': 1.0})
     """
     spec = read_system_file(path)
     return build_system(spec, config, **overrides), dict(spec.simulation)
