@@ -98,6 +98,13 @@ class RobotParameters:
         A plant parameter: the plant's pose (x, y) stays the axle midpoint and the reduced
         dynamics get the yaw inertia I_c + m d² and the Coriolis terms of the offset
         (:mod:`dmeda_ctrl.models.plant`).
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> robot = dc.RobotParameters(mass=25.0)
+    >>> robot.as_vector()[:4]                    # the plant's parameter order
+    [25.0, 0.8, 0.04, 0.25]
     """
 
     mass: float = 20.0
@@ -214,6 +221,16 @@ class KinematicGains:
         Lateral gain k_y (paper k_t) [1/m²]. Default 50.
     ktheta : float
         Heading gain k_θ (paper k_th) [1/m]. Default 6.5.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> dc.KinematicGains(ky=30.0)
+    KinematicGains(kx=2.8, ky=30.0, ktheta=6.5)
+    >>> dc.KinematicGains(kx=-1.0)
+    Traceback (most recent call last):
+    ...
+    dmeda_ctrl.errors.ConfigError: kx must be > 0, got -1.0
     """
 
     kx: float = 2.8
@@ -227,7 +244,14 @@ class KinematicGains:
 
 @dataclass(frozen=True)
 class DynamicGains:
-    """Gains K_f = diag(kv, komega) of the dynamic (velocity) controller [1/s]."""
+    """Gains K_f = diag(kv, komega) of the dynamic (velocity) controller [1/s].
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> dc.DynamicGains(kv=50.0)
+    DynamicGains(kv=50.0, komega=100.0)
+    """
 
     kv: float = 100.0
     komega: float = 100.0
@@ -257,6 +281,14 @@ class ESOGains:
     The default is the bandwidth parameterisation β1 = 2ω_o, β2 = ω_o² with
     ω_o = :data:`RECOMMENDED_ESO_BANDWIDTH`. The paper's gains are
     :meth:`ESOGains.paper` (β1 = 160, β2 = 110).
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> dc.ESOGains.from_bandwidth(40.0)          # the default: double pole at -40 rad/s
+    ESOGains(beta1=80.0, beta2=1600.0, alpha=1.0, delta=0.01)
+    >>> dc.ESOGains.paper().beta2
+    110.0
     """
 
     beta1: float = 2.0 * RECOMMENDED_ESO_BANDWIDTH
@@ -294,7 +326,18 @@ class ESOGains:
 
 @dataclass(frozen=True)
 class Config:
-    """Complete configuration: robot, kinematic, dynamic and ESO sections."""
+    """Complete configuration: robot, kinematic, dynamic and ESO sections.
+
+    Examples
+    --------
+    >>> import dataclasses
+    >>> import dmeda_ctrl as dc
+    >>> config = dc.Config(eso=dc.ESOGains.paper())
+    >>> config.robot.mass, config.eso.beta1
+    (20.0, 160.0)
+    >>> heavier = dataclasses.replace(config, robot=dc.RobotParameters(mass=30.0))
+    >>> loop = dc.closed_loop(heavier)            # frozen: change a copy, build from it
+    """
 
     robot: RobotParameters = field(default_factory=RobotParameters)
     kinematic: KinematicGains = field(default_factory=KinematicGains)
@@ -311,6 +354,19 @@ def default_config() -> Config:
     Returns
     -------
     Config
+        The paper's robot and controller gains with the recommended ESO
+        (:data:`RECOMMENDED_ESO_BANDWIDTH`).
+
+    See Also
+    --------
+    load_config : A configuration from a TOML file.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> config = dc.default_config()
+    >>> config.kinematic
+    KinematicGains(kx=2.8, ky=50.0, ktheta=6.5)
     """
     return Config()
 
@@ -381,6 +437,7 @@ def config_to_toml(config: Config) -> str:
     Returns
     -------
     str
+        TOML text that :func:`load_config` reads back to an equal configuration.
     """
     lines: list[str] = []
     for name, section in config_to_dict(config).items():
@@ -401,6 +458,8 @@ def load_config(path: str | os.PathLike[str]) -> Config:
     Returns
     -------
     Config
+        The file's sections over the defaults (a section or key the file omits keeps its
+        default).
 
     Raises
     ------
@@ -410,6 +469,22 @@ def load_config(path: str | os.PathLike[str]) -> Config:
         names the file.
     FileNotFoundError
         The file does not exist.
+
+    See Also
+    --------
+    default_config : The defaults the file's values replace.
+    config_to_toml : Write a configuration in this format.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import dmeda_ctrl as dc
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = pathlib.Path(folder) / "robot.toml"
+    ...     _ = path.write_text("[robot]\\nmass = 25.0\\n[eso]\\nbeta1 = 60.0\\nbeta2 = 900.0\\n")
+    ...     config = dc.load_config(path)
+    >>> config.robot.mass, config.robot.inertia, config.eso.beta2
+    (25.0, 0.8, 900.0)
     """
     p = Path(path)
     if not os.path.lexists(p):

@@ -25,9 +25,7 @@ import dmeda_ctrl
 FLAGS = doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS
 
 #: Entry points whose examples are not written yet (the list only shrinks).
-AWAITING_EXAMPLES: frozenset[str] = frozenset(
-    {"load_map", "PlanningProblem", "planner", "trajectory_from_path"}
-)
+AWAITING_EXAMPLES: frozenset[str] = frozenset({"load_map", "PlanningProblem", "trajectory_from_path"})
 
 
 def _module_names() -> list[str]:
