@@ -71,6 +71,7 @@ def channel_index(channel: str | int) -> int:
     Returns
     -------
     int
+        The position of the channel in ``w`` (0 … 4).
 
     Raises
     ------
@@ -138,6 +139,7 @@ class DisturbancePart:
         Returns
         -------
         casadi scalar
+            This term of ``w`` at the symbolic time *t*.
         """
         a = self.amplitude
         if self.kind == "constant":
@@ -222,6 +224,8 @@ class DisturbanceProfile:
         Returns
         -------
         ndarray (5,)
+            The five channels of ``w`` at *t* (``force_x``, ``force_y``, ``force_theta``,
+            ``accel_v``, ``accel_omega``).
         """
         return np.asarray(self.function(float(t)), dtype=float).ravel()
 
@@ -236,6 +240,7 @@ class DisturbanceProfile:
         Returns
         -------
         ndarray (N, 5)
+            One row per time, the channels of ``w`` as columns.
         """
         times = np.atleast_1d(np.asarray(times, dtype=float)).ravel()
         if times.size == 0:
@@ -253,6 +258,7 @@ class DisturbanceProfile:
         Returns
         -------
         tuple of float
+            The jump times a fixed-step integrator must not step across.
         """
         out = sorted({e for part in self.parts for e in part.edges_until(t_end)})
         return tuple(out)
@@ -285,6 +291,7 @@ def zero() -> DisturbanceProfile:
     Returns
     -------
     DisturbanceProfile
+        The profile without any term.
     """
     return DisturbanceProfile()
 
@@ -308,6 +315,7 @@ def step(amplitude: float, time: float, channel: str | int) -> DisturbanceProfil
     Returns
     -------
     DisturbanceProfile
+        A profile of one term (combine profiles with ``+``).
     """
     part = DisturbancePart("step", channel_index(channel), amplitude, time=time)
     return _single(part, f"step({part.amplitude:g} at {part.time:g} s on {_CHANNELS[part.channel]})")
@@ -335,6 +343,7 @@ def square_wave(
     Returns
     -------
     DisturbanceProfile
+        A profile of one term (combine profiles with ``+``).
     """
     part = DisturbancePart("square", channel_index(channel), amplitude, time=start, period=period)
     return _single(part, f"square(±{part.amplitude:g}, {part.period:g} s on {_CHANNELS[part.channel]})")
@@ -357,6 +366,7 @@ def sine(amplitude: float, frequency_hz: float, channel: str | int, phase: float
     Returns
     -------
     DisturbanceProfile
+        A profile of one term (combine profiles with ``+``).
     """
     part = DisturbancePart("sine", channel_index(channel), amplitude, frequency_hz=frequency_hz, phase=phase)
     return _single(part, f"sine({part.amplitude:g}, {part.frequency_hz:g} Hz on {_CHANNELS[part.channel]})")
@@ -375,6 +385,7 @@ def acceleration(value: float, channel: str | int = "accel_v") -> DisturbancePro
     Returns
     -------
     DisturbanceProfile
+        A profile of one term (combine profiles with ``+``).
     """
     part = DisturbancePart("constant", channel_index(channel), require_finite("value", value))
     return _single(part, f"constant({part.amplitude:g} on {_CHANNELS[part.channel]})")
@@ -434,6 +445,7 @@ def disturbance_from_spec(spec: str) -> DisturbanceSpec:
     Returns
     -------
     DisturbanceSpec
+        The disturbance the closed loop adds to the plant.
 
     Raises
     ------

@@ -133,6 +133,7 @@ class Reference:
         Returns
         -------
         casadi expression (7,)
+            ``(x_r, y_r, θ_r, v_r, ω_r, v̇_r, ω̇_r)`` in terms of *t*.
         """
         return self.function(t)
 
@@ -147,6 +148,7 @@ class Reference:
         Returns
         -------
         ndarray (7,)
+            ``(x_r, y_r, θ_r, v_r, ω_r, v̇_r, ω̇_r)`` at *t*.
         """
         return np.asarray(self.function(float(t)), dtype=float).ravel()
 
@@ -161,6 +163,7 @@ class Reference:
         Returns
         -------
         ndarray (N, 7)
+            One row ``(x_r, y_r, θ_r, v_r, ω_r, v̇_r, ω̇_r)`` per time.
         """
         times = np.atleast_1d(np.asarray(times, dtype=float)).ravel()
         if times.size == 0:
@@ -191,6 +194,7 @@ class Reference:
         Returns
         -------
         ReferenceTable
+            The samples, ready to be saved as a reference file.
         """
         meta = dict(self.meta or {})
         meta.setdefault("source", self.name)
@@ -349,6 +353,7 @@ def table_reference(
     Returns
     -------
     Reference
+        The samples joined by straight lines in time.
 
     Raises
     ------
@@ -400,6 +405,7 @@ def reference_from_table(
     Returns
     -------
     Reference
+        The table's trajectory, interpolated between its samples.
     """
     table = data if isinstance(data, ReferenceTable) else ReferenceTable.from_mapping(data, where)
     return Reference(
@@ -473,6 +479,7 @@ def save_reference(
     Returns
     -------
     Path
+        The file written.
     """
     if isinstance(reference_or_table, Reference):
         table = reference_or_table.to_table(times)
@@ -503,6 +510,7 @@ def reference_from_spec(spec: str, method: str = "interpolant") -> Reference:
     Returns
     -------
     Reference
+        The named or file trajectory.
 
     Raises
     ------

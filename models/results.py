@@ -245,6 +245,7 @@ def output_function(
     Returns
     -------
     casadi.Function
+        Takes ``samples`` columns of states (and times, parameters) at once.
     """
     fun = loop.core_outputs if core else loop.outputs
     name = "sim_core_outputs" if core else "sim_outputs"
@@ -280,6 +281,7 @@ def cached_output_function(
     Returns
     -------
     casadi.Function
+        The same Function for the same loop content, built once.
     """
     key = (loop_digest(loop), int(samples), bool(compile), bool(core))
     fun = _OUTPUTS.get(key)
@@ -384,6 +386,7 @@ def assemble_result(
     Returns
     -------
     SimulationResult
+        The run's time series, its tracking metrics and its metadata.
     """
     if outputs is None:
         outputs = cached_output_function(loop, 2000, compile=False, core=applied is not None)
@@ -426,6 +429,7 @@ def run_metrics(
     Returns
     -------
     TrackingMetrics
+        The tracking metrics of the run (errors, overshoot, ITAE, disturbance estimation).
     """
     acc = MetricsAccumulator(times[0], loop.disturbance.profile.edges_until(times[-1]))
     acc.add(
@@ -467,6 +471,7 @@ def record_result(
     Returns
     -------
     SimulationResult
+        The run's time series, its tracking metrics and its metadata.
     """
     states = record["states"]
     sig = record
