@@ -52,6 +52,7 @@ def default_grid(lo: float = 1e-2, hi: float = 1e4, n: int = 1000) -> np.ndarray
     Returns
     -------
     ndarray (n,)
+        The frequencies [rad/s], ascending.
     """
     if not (0 < lo < hi) or n < 2:
         raise AnalysisError(f"invalid frequency grid lo={lo}, hi={hi}, n={n}")
@@ -112,6 +113,7 @@ def evaluate(sys: Any, omega: np.ndarray) -> np.ndarray:
     Returns
     -------
     ndarray of complex
+        ``G(jω)``, one value per frequency.
     """
     w = np.asarray(omega, dtype=float).ravel()
     if hasattr(sys, "A") and hasattr(sys, "B"):
@@ -137,6 +139,7 @@ def frequency_response(sys: Any, omega: ArrayLike | None = None) -> FrequencyRes
     Returns
     -------
     FrequencyResponse
+        The grid and the complex values ``G(jω)`` (magnitude and unwrapped phase [deg] as properties).
 
     Raises
     ------
@@ -183,6 +186,7 @@ def bode_figure(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (not shown, not saved).
     """
     fig, ax = _new((8.0, 6.0), 2, 1, sharex=True)
     for k, (label, sys) in enumerate(systems.items()):
@@ -244,6 +248,7 @@ def nyquist_figure(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (not shown, not saved).
     """
     fig, axes = _new((6.5, 6.0))
     ax = axes[0, 0]
@@ -291,6 +296,7 @@ def pole_map_figure(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (not shown, not saved).
     """
     fig, axes = _new((8.0, 4.8))
     ax = axes[0, 0]
@@ -333,6 +339,7 @@ def sensitivity_figure(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (not shown, not saved).
     """
     fig, axes = _new((8.0, 4.8))
     ax = axes[0, 0]
@@ -386,6 +393,7 @@ def sweep_figure(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (not shown, not saved).
     """
     n = len(curves)
     cols = 2 if n > 1 else 1
@@ -432,6 +440,7 @@ def figure_png(fig: Figure, dpi: int = 110) -> bytes:
     Returns
     -------
     bytes
+        The encoded image.
     """
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
@@ -452,6 +461,7 @@ def figure_base64(fig: Figure, dpi: int = 110) -> str:
     Returns
     -------
     str
+        The image as a ``data:`` URI for an ``<img src=…>``.
     """
     return "data:image/png;base64," + base64.b64encode(figure_png(fig, dpi)).decode("ascii")
 
@@ -467,6 +477,7 @@ def figure_svg(fig: Figure) -> bytes:
     Returns
     -------
     bytes
+        The encoded image.
     """
     FigureCanvasSVG(fig)
     buf = io.BytesIO()

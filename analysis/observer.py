@@ -92,6 +92,7 @@ def eso_gains(
     Returns
     -------
     ESOGains
+        The gains, validated (positive and finite).
 
     Raises
     ------
@@ -124,6 +125,7 @@ def eso_statespace(beta1: float, beta2: float) -> Any:
     Returns
     -------
     control.StateSpace
+        Inputs (y, u), outputs (z1, z2): the observer as a linear system.
     """
     import control
 
@@ -152,6 +154,7 @@ def disturbance_transfer(beta1: float, beta2: float) -> Any:
     Returns
     -------
     control.TransferFunction
+        Unit DC gain: a constant disturbance is estimated without error.
     """
     import control
 
@@ -169,6 +172,7 @@ def noise_transfer(beta1: float, beta2: float) -> Any:
     Returns
     -------
     control.TransferFunction
+        Band-pass: how measurement noise on the velocity reaches the disturbance estimate.
     """
     import control
 
@@ -195,6 +199,7 @@ def analytic_disturbance_bandwidth(beta1: float, beta2: float, dbdrop: float | N
     Returns
     -------
     float
+        The frequency [rad/s] where the gain has dropped to 1/√2.
     """
     wn = math.sqrt(beta2)
     zeta = beta1 / (2.0 * wn)
@@ -330,6 +335,7 @@ class ObserverSweep:
         Returns
         -------
         ndarray
+            One value per swept bandwidth, in sweep order.
         """
         return np.array([a.to_dict()[key] for a in self.analyses], dtype=float)
 
@@ -339,6 +345,7 @@ class ObserverSweep:
         Returns
         -------
         dict
+            Metric name -> list over the sweep (JSON-ready).
         """
         keys = (
             "beta1",
@@ -392,6 +399,7 @@ def observer_sweep(
     Returns
     -------
     ObserverSweep
+        One :class:`ObserverAnalysis` per ω_o, as columns (:meth:`ObserverSweep.column`).
     """
     arr = _check_values(bandwidths, "bandwidth")
 
@@ -457,6 +465,7 @@ def parse_sweep_range(text: str) -> np.ndarray:
     Returns
     -------
     ndarray
+        The N bandwidths [rad/s], geometrically spaced.
 
     Raises
     ------
@@ -517,6 +526,7 @@ class Recommendation:
         Returns
         -------
         dict
+            The recommended ω_o and gains, the criteria and the reasons (JSON-ready).
         """
         return {
             "bandwidth_rad_s": self.bandwidth,
@@ -544,6 +554,7 @@ def control_noise_peak(kf: float, beta1: float, beta2: float) -> float:
     Returns
     -------
     float
+        The peak gain from measured-velocity noise to the control signal (a pure number).
     """
     import control
 
@@ -588,6 +599,7 @@ def recommend_bandwidth(
     Returns
     -------
     Recommendation
+        The chosen ω_o and gains, the criteria checked and one reason per criterion.
     """
     from .error_models import straight_line_kinematic_poles, tracking_error_model
     from .stability import stability

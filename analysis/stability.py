@@ -68,6 +68,7 @@ def finite_gain_margin(gm: float) -> float:
     Returns
     -------
     float
+        The gain margin factor (``inf``: no phase crossover that limits the gain).
     """
     gm = float(gm)
     return math.inf if gm > GAIN_MARGIN_INFINITE else gm
@@ -84,6 +85,7 @@ def gain_margin_json(gm: float) -> float | None:
     Returns
     -------
     float or None
+        The gain margin as JSON can write it.
     """
     gm = finite_gain_margin(gm)
     return None if math.isinf(gm) else gm
@@ -141,6 +143,7 @@ class LyapunovResult:
         Returns
         -------
         dict
+            Whether the certificate holds, the smallest eigenvalue of P and the residual.
         """
         return {
             "min_eigenvalue_P": self.min_eigenvalue,
@@ -162,6 +165,8 @@ def lyapunov_check(A: Any, Q: np.ndarray | None = None) -> LyapunovResult:
     Returns
     -------
     LyapunovResult
+        P solving AᵀP + PA = −Q and whether it certifies stability (P positive definite,
+        small residual).
     """
     A = state_matrix(A)
     n = A.shape[0]
@@ -229,6 +234,7 @@ class StabilityResult:
         Returns
         -------
         list of dict
+            Eigenvalue, natural frequency, damping ratio and time constant of each mode.
         """
         return [
             {
@@ -249,6 +255,8 @@ class StabilityResult:
         Returns
         -------
         dict
+            The eigenvalues and their numbers, the verdict and the Lyapunov certificate
+            (JSON-ready).
         """
         out = {
             "stable": self.stable,
@@ -367,6 +375,7 @@ def stability_reason(A: Any, result: StabilityResult) -> str:
     Returns
     -------
     str
+        For example ``"stable: slowest pole -1±3j (time constant 1 s)"``.
     """
     A = np.asarray(A, dtype=float)
     names = result.state_names or tuple(f"x{i}" for i in range(A.shape[0]))
@@ -411,6 +420,7 @@ def rhp_pole_count(poles: Any, scale: float | None = None, rtol: float = 1e-7) -
     Returns
     -------
     int
+        0 for a stable open loop (the Nyquist criterion's P).
     """
     p = np.asarray(poles, dtype=complex).ravel()
     if p.size == 0:
@@ -491,6 +501,8 @@ class MarginResult:
         Returns
         -------
         dict
+            The margins and frequencies (infinity as ``None``), the channel and the
+            closed-loop verdict.
         """
         gm = self.gain_margin
         return {
