@@ -90,6 +90,7 @@ class Block:
         Returns
         -------
         list of str
+            The names a connection can target, in the block's order.
         """
         return [n for n, p in self.variables.items() if p.causality == "input"]
 
@@ -100,6 +101,7 @@ class Block:
         Returns
         -------
         list of str
+            The names a connection can read, in the block's order.
         """
         return [n for n, p in self.variables.items() if p.causality == "output"]
 
@@ -117,6 +119,7 @@ class Block:
         Returns
         -------
         set of str
+            Empty when *output* only depends on the state (no algebraic loop through it).
         """
         return self._deps.get(output, set())
 
@@ -177,6 +180,7 @@ class Block:
         Returns
         -------
         callable
+            Called by the master at communication point k, time t.
         """
         return _noop2
 
@@ -186,6 +190,7 @@ class Block:
         Returns
         -------
         callable
+            Called by the master at communication point k, time t.
         """
         return _noop2
 
@@ -195,6 +200,8 @@ class Block:
         Returns
         -------
         callable
+            Called by the master with the step h; raises when the block cannot make the
+            step.
         """
         return _noop3
 
@@ -207,6 +214,8 @@ class Block:
         Returns
         -------
         list of (str, ndarray)
+            Column prefix and the array whose current values the master copies into the
+            result.
         """
         return []
 
@@ -216,6 +225,7 @@ class Block:
         Returns
         -------
         dict
+            JSON-ready facts (kind, interface, counters) for the run's ``meta``.
         """
         return {"kind": self.kind}
 
@@ -420,6 +430,8 @@ class FMUBlock(Block):
         Returns
         -------
         tuple
+            ``(buffer, slice)``: the values of *name* are ``buffer[slice]``, read in place
+            by the master.
         """
         b = self._out[name]
         return b.view, b.offsets[name]
@@ -435,6 +447,8 @@ class FMUBlock(Block):
         Returns
         -------
         tuple
+            ``(buffer, slice)``: the master writes the values of *name* into
+            ``buffer[slice]``.
         """
         b = self._in[name]
         return b.view, b.offsets[name]
@@ -445,6 +459,7 @@ class FMUBlock(Block):
         Returns
         -------
         callable
+            ``f(k, t)``, called before the FMU is read or stepped.
         """
         setters = self._setters
         if not setters:
@@ -494,6 +509,7 @@ class FMUBlock(Block):
         Returns
         -------
         callable
+            ``f(k, t)`` updating the output buffers.
         """
         getters = self._getters
 
@@ -509,6 +525,7 @@ class FMUBlock(Block):
         Returns
         -------
         callable
+            ``f(k, t, h)``; raises when the FMU refuses the step.
         """
         getters = self._getters
         if self.interface == "CS":
@@ -539,6 +556,7 @@ class FMUBlock(Block):
         Returns
         -------
         list of (str, ndarray)
+            Column prefix and buffer for each value type with outputs.
         """
         return [(f"{self.name}:{i}", b.view) for i, b in enumerate(self._out_bufs)]
 
@@ -548,6 +566,7 @@ class FMUBlock(Block):
         Returns
         -------
         list of (str, ValueBuffer)
+            The buffer and the variables whose values it holds, in column order.
         """
         return [(f"{self.name}:{i}", b) for i, b in enumerate(self._out_bufs)]
 
@@ -557,6 +576,8 @@ class FMUBlock(Block):
         Returns
         -------
         dict
+            JSON-ready: the FMU's identifier, FMI version, interface and (ME) the event
+            counts.
         """
         out: dict[str, Any] = {
             "kind": self.kind,

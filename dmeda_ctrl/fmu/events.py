@@ -54,6 +54,7 @@ class ContinuousPart(Protocol):
         Returns
         -------
         ndarray
+            The continuous states x at the current time (modifying it changes nothing).
         """
         ...
 
@@ -70,6 +71,7 @@ class ContinuousPart(Protocol):
         Returns
         -------
         ndarray
+            The state derivative, safe to keep across calls.
         """
         ...
 
@@ -86,6 +88,8 @@ class ContinuousPart(Protocol):
         Returns
         -------
         ndarray
+            The event indicators z; an event lies between two points where the sign of z
+            changes.
         """
         ...
 
@@ -106,6 +110,7 @@ class ContinuousPart(Protocol):
         Returns
         -------
         bool
+            True when the part asks for an event after this step.
         """
         ...
 
@@ -115,6 +120,8 @@ class ContinuousPart(Protocol):
         Returns
         -------
         EventInfo
+            What the event iteration found: new discrete states, a changed state vector,
+            termination, the next time event.
         """
         ...
 
@@ -124,6 +131,7 @@ class ContinuousPart(Protocol):
         Returns
         -------
         ndarray
+            Scale of each state, for the error norm of the integrator.
         """
         ...
 
@@ -139,6 +147,7 @@ def crossed(z0: np.ndarray, z1: np.ndarray) -> bool:
     Returns
     -------
     bool
+        True when an event lies between the two points (located next by bisection).
     """
     return bool(np.any((z0 > 0.0) != (z1 > 0.0)))
 
@@ -163,6 +172,7 @@ class FMUPart:
         Returns
         -------
         ndarray
+            The FMU's state vector at the current time.
         """
         return self.fmu.get_states().copy()
 
@@ -179,6 +189,7 @@ class FMUPart:
         Returns
         -------
         ndarray
+            The FMU's state derivative.
         """
         self.fmu.set_time(t)
         self.fmu.set_states(x)
@@ -197,6 +208,7 @@ class FMUPart:
         Returns
         -------
         ndarray
+            The FMU's event indicators z; an event lies where the sign of z changes.
         """
         self.fmu.set_time(t)
         self.fmu.set_states(x)
@@ -221,6 +233,7 @@ class FMUPart:
         Returns
         -------
         bool
+            True when the FMU asks for an event after this step.
         """
         return self.fmu.completed_step()
 
@@ -230,6 +243,8 @@ class FMUPart:
         Returns
         -------
         EventInfo
+            What the FMU's event iteration returned (discrete states, values changed,
+            termination, next time event).
         """
         self.fmu.enter_event_mode()
         info = self.fmu.event_iteration()
@@ -243,6 +258,7 @@ class FMUPart:
         Returns
         -------
         ndarray
+            The FMU's nominal value of each state, as it reports them.
         """
         return self.fmu.get_nominals()
 
