@@ -466,6 +466,7 @@ def baseline_controller(
     Returns
     -------
     VelocityControllerModel
+        The velocity controller, ready for :func:`~.closed_loop.closed_loop`.
 
     Raises
     ------

@@ -110,6 +110,7 @@ class BatchResult:
         Returns
         -------
         ndarray (N,)
+            NaN for the runs that diverged.
         """
         if name not in self.metrics:
             import difflib
@@ -125,6 +126,7 @@ class BatchResult:
         Returns
         -------
         list of dict
+            The table a CSV or JSON writer takes.
         """
         out = []
         for i in range(len(self)):
@@ -150,6 +152,7 @@ def parameter_matrix(loop: ClosedLoop, parameters: Any) -> np.ndarray:
     Returns
     -------
     ndarray (N, n_p)
+        One row per run, columns in the loop's parameter order.
     """
     if isinstance(parameters, Mapping):
         parameters = [parameters]

@@ -221,6 +221,8 @@ def pade_delay(signal: Any, xd: Any, delay: float, order: int = 2) -> tuple[Any,
     Returns
     -------
     (delayed, xd_dot) : casadi expressions (n,), (n·order,)
+        The delayed signal and the derivatives of the delay states, in terms of the signal
+        and those states.
     """
     outs, rates = [], []
     for i in range(signal.numel()):
@@ -344,6 +346,7 @@ class ClosedLoop:
         Returns
         -------
         int
+            The position of *name* in the state vector.
         """
         return self.states.index(name)
 
@@ -360,6 +363,7 @@ class ClosedLoop:
         Returns
         -------
         ndarray
+            The parameter vector to pass as ``p`` (``loop.p0`` itself is unchanged).
         """
         return self.parameters.vector({**dict(values or {}), **named})
 
@@ -419,6 +423,7 @@ class ClosedLoop:
         Returns
         -------
         ndarray
+            What enters the delay at this state and time, before it is delayed.
         """
         t = self.t0 if t is None else t
         p = self.p0 if p is None else p
@@ -442,6 +447,7 @@ class ClosedLoop:
         Returns
         -------
         ndarray
+            The state derivative at *x*, *t*, *p*.
         """
         p = self.p0 if p is None else p
         return np.asarray(self.f(x, t, p), dtype=float).ravel()

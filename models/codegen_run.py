@@ -92,6 +92,7 @@ class CompiledController:
         Returns
         -------
         ndarray
+            The controller's initial state, from the generated C code.
         """
         size = int(getattr(self.library, f"{self.code.prefix}_state_size")())
         state = np.zeros(self.code.n_state, dtype=self.dtype)
@@ -139,6 +140,7 @@ class CompiledController:
         Returns
         -------
         float
+            The minimum over the repeats: the least disturbed timing.
         """
         y_, r_ = excitation(1024, self.code.ny, self.code.nr)
         y = np.ascontiguousarray(y_, dtype=self.dtype)
@@ -168,6 +170,7 @@ def load_c(code: CCode, directory: str | os.PathLike[str]) -> CompiledController
     Returns
     -------
     CompiledController
+        The compiled library with its ``init``/``step`` functions callable from Python.
 
     Raises
     ------
@@ -246,6 +249,8 @@ class Verification:
         Returns
         -------
         dict
+            The steps compared, the precision, the largest differences (absolute, relative,
+            in ULPs), the bound and whether the outputs match bit for bit.
         """
         return {
             "steps": self.steps,
@@ -276,6 +281,7 @@ def ulp_distance(a: Any, b: Any) -> np.ndarray:
     Returns
     -------
     ndarray of float
+        0 where the values are equal, 1 where they are neighbouring floats.
     """
     x, y = np.asarray(a), np.asarray(b)
     gap = _ordered(x).astype(object) - _ordered(y).astype(object)  # exact integers, no overflow
@@ -326,6 +332,8 @@ def verify_c(
     Returns
     -------
     Verification
+        The largest differences between the C and the toolbox's outputs, and whether they
+        are within tolerance.
     """
     c = compiled.code
     y, r = excitation(steps, c.ny, c.nr, seed)

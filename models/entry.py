@@ -65,6 +65,7 @@ def model_names() -> tuple[str, ...]:
     Returns
     -------
     tuple of str
+        ``"robot"`` first, then the built-in models.
     """
     return ("robot", *BUILTIN_MODELS)
 
@@ -131,6 +132,8 @@ class ModelLoop:
         Returns
         -------
         dict
+            The operating point as :func:`~dmeda_ctrl.analysis.linearisation.linearise`
+            takes it.
         """
         if self.x0 is None or self.u0 is None or self.p0 is None:
             raise ModelError("the robot model has no single operating point; use its config")
@@ -147,6 +150,7 @@ def is_loop(value: Any) -> bool:
     Returns
     -------
     bool
+        Whether the analysis commands can take *value* as a closed loop.
     """
     return all(hasattr(value, a) for a in LOOP_PROTOCOL)
 

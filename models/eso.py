@@ -188,6 +188,7 @@ class ESOModel:
         Returns
         -------
         ndarray of complex
+            ``−β1/2 ± √(β1²/4 − β2)``: a double pole at −ω_o for bandwidth gains.
         """
         return eso_error_poles(self.gains.beta1, self.gains.linear_zone_beta2)
 
@@ -206,6 +207,8 @@ class ESOModel:
         Returns
         -------
         ndarray (4,)
+            ``(z1_v, z1_ω, z2_v, z2_ω)``: the velocity estimates, then the disturbance
+            estimates.
         """
         return np.array([*velocity, *disturbance], dtype=float)
 
@@ -222,6 +225,7 @@ def eso_model(gains: ESOGains | None = None) -> ESOModel:
     Returns
     -------
     ESOModel
+        The observer of both velocity channels as CasADi Functions, with its state layout.
     """
     gains = gains or ESOGains()
     if not isinstance(gains, ESOGains):
@@ -315,6 +319,7 @@ class ESODesign:
         Returns
         -------
         ndarray (n + 1,)
+            Leading coefficient 1; its roots are the observer poles (:meth:`poles`).
         """
         return np.array([1.0, *self.linear_zone_beta])
 
@@ -353,6 +358,7 @@ class ESODesign:
         Returns
         -------
         ESOGains
+            ``β1``, ``β2`` and the ``fal`` settings of the last state.
 
         Raises
         ------
@@ -380,6 +386,8 @@ class ESODesign:
         Returns
         -------
         ndarray (n,)
+            ``(y0, derivatives…, disturbance)``: the output, its derivatives (zero when not
+            given) and the total disturbance.
         """
         z = np.zeros(self.order)
         z[0] = float(y0)

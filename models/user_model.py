@@ -86,6 +86,7 @@ class NamedModel:
         Returns
         -------
         casadi.Function
+            ``f(x, u, p) -> xdot``.
         """
         return self.f
 
@@ -107,6 +108,7 @@ class NamedModel:
         Returns
         -------
         NamedModel
+            The same model; only the parameter defaults change.
         """
         lay = set_parameters(self.parameters, values, where)
         left = tuple(n for n in self.undefined if n not in values)
@@ -152,6 +154,7 @@ def set_parameters(
     Returns
     -------
     Layout
+        A copy of *lay*; the given names get the new defaults.
 
     Raises
     ------
@@ -242,6 +245,7 @@ def named_model(arguments: Mapping[str, Any], where: str = "model") -> NamedMode
     Returns
     -------
     NamedModel
+        The model Function with the names and defaults of its states, inputs and parameters.
 
     Raises
     ------
@@ -372,6 +376,7 @@ class ControllerSpec:
         Returns
         -------
         ControllerSpec
+            A new spec; neither input changes.
         """
         if other is None:
             return self
@@ -419,6 +424,7 @@ def load_model_config(path: str | os.PathLike[str]) -> ModelConfig:
     Returns
     -------
     ModelConfig
+        The file's controller settings, parameter values and operating point.
 
     Raises
     ------
