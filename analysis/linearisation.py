@@ -134,6 +134,7 @@ class LinearisationResult:
         Returns
         -------
         LinearisationResult
+            The same point with fewer columns of B/D and rows of C/D.
         """
         iin = _indices(self.input_names, inputs, "input")
         iout = _indices(self.output_names, outputs, "output")
@@ -156,6 +157,7 @@ class LinearisationResult:
         Returns
         -------
         dict
+            The matrices as lists, the names and the operating point (JSON-ready).
         """
         return {
             "function": self.function_name,
@@ -213,6 +215,7 @@ class TimeVaryingLinearisation:
         Returns
         -------
         float
+            0 for a time-invariant linearisation; compare with the size of A and B.
         """
         dA = np.abs(self.A - self.A[0]).max(initial=0.0)
         dB = np.abs(self.B - self.B[0]).max(initial=0.0)
@@ -229,6 +232,7 @@ class TimeVaryingLinearisation:
         Returns
         -------
         bool
+            When True, one LTI model describes the whole trajectory.
         """
         scale = max(1.0, float(np.abs(self.A[0]).max(initial=0.0)), float(np.abs(self.B[0]).max(initial=0.0)))
         return self.max_variation() <= tol * scale
@@ -424,6 +428,7 @@ def linearise_function(
     Returns
     -------
     LinearisationResult
+        The Jacobians (A, B, and C, D of the outputs) at *point* with the signal names.
 
     Raises
     ------
@@ -606,6 +611,7 @@ def linearise_along(
     Returns
     -------
     TimeVaryingLinearisation
+        One ``(A_k, B_k)`` per sample time, with the times and the names.
     """
     times = np.asarray(t, dtype=float).ravel()
     if times.size == 0:
@@ -644,6 +650,7 @@ def finite_difference_jacobians(
     Returns
     -------
     (A, B) : tuple of numpy.ndarray
+        ``∂f/∂x`` (n×n) and ``∂f/∂u`` (n×m), accurate to about the square of the step.
     """
     inputs = (inputs,) if isinstance(inputs, str) else tuple(inputs)
     num = {k: np.array(v) for k, v in _numeric_point(function, point).items()}

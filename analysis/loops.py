@@ -67,6 +67,7 @@ def analytic_velocity_loop(kf: float, beta1: float, beta2: float) -> Any:
     Returns
     -------
     control.TransferFunction
+        The independent cross-check of the numerically cut loop.
     """
     import control
 
@@ -214,6 +215,7 @@ class ChannelLoop:
         Returns
         -------
         dict
+            The margins, peaks and bandwidths (JSON-ready).
         """
         gm = self.gain_margin
         return {
@@ -293,6 +295,7 @@ class LoopAnalysis:
         Returns
         -------
         dict
+            Every channel's numbers, the closed-loop poles and verdict, and the settings.
         """
         return {
             "stable": self.stable,
@@ -338,6 +341,7 @@ def rhp_pole_count(A: Any, axis_tol: float = 1e-6) -> int:
     Returns
     -------
     int
+        The unstable open-loop poles (the Nyquist criterion's P).
     """
     A = np.atleast_2d(np.asarray(A, dtype=float))
     n = A.shape[0]

@@ -137,6 +137,7 @@ class LoopSpec:
         Returns
         -------
         ClosedLoop
+            The loop of this recipe (the same object for an equal spec in one process).
         """
         with _LOOPS_LOCK:
             loop = _LOOPS.get(self)
@@ -172,6 +173,7 @@ def sample_parameters(
     Returns
     -------
     ndarray (runs, n_p)
+        One row per run, columns in the loop's parameter order.
     """
     if sampling not in SAMPLINGS:
         close = difflib.get_close_matches(str(sampling), SAMPLINGS, n=1)
@@ -229,6 +231,8 @@ class WorstCase:
         Returns
         -------
         dict
+            The metric, its worst value and the parameters where it occurs, whether that run
+            diverged, the simulations used and the optimiser (JSON-ready).
         """
         return dict(self.__dict__)
 
@@ -458,6 +462,7 @@ def worst_case_search(
     Returns
     -------
     WorstCase
+        The worst parameter set found, its metric value and the optimiser's record.
     """
     if metric not in METRIC_NAMES:
         close = difflib.get_close_matches(metric, METRIC_NAMES, n=1)

@@ -71,6 +71,7 @@ class SquareWaveSpec:
         Returns
         -------
         ndarray
+            One value per time.
         """
         phase = np.mod(np.asarray(t, dtype=float), self.period) < self.period / 2
         low = -self.amplitude if self.symmetric else 0.0
@@ -82,6 +83,7 @@ class SquareWaveSpec:
         Returns
         -------
         ndarray
+            The times where the disturbance jumps.
         """
         half = self.period / 2
         return np.arange(half, self.duration, half)
@@ -97,6 +99,7 @@ class SquareWaveSpec:
         Returns
         -------
         ndarray of bool
+            True for the samples that count towards the steady error.
         """
         t = np.asarray(t, dtype=float)
         mask = t >= self.edge_window
@@ -132,6 +135,8 @@ class SquareWaveError:
         Returns
         -------
         dict
+            The largest errors (overall and outside the edge windows) and the test's
+            settings.
         """
         return {
             "max_outside_windows": self.max_outside_windows,
@@ -175,6 +180,8 @@ def square_wave_error_linear(
     Returns
     -------
     SquareWaveError
+        The error's largest values overall and outside the edge windows, from the
+        closed-form response.
     """
     spec = spec or SquareWaveSpec()
     A = np.array([[-beta1, 1.0], [-beta2, 0.0]])
