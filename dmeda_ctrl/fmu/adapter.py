@@ -273,6 +273,7 @@ class FMUAdapter(ModelExchangeCalls):
         Returns
         -------
         list of ValueBuffer
+            Each buffer holds the values and value references of one variable type.
         """
         groups: dict[str, list[VariableInfo]] = {}
         for n in names:
@@ -291,6 +292,7 @@ class FMUAdapter(ModelExchangeCalls):
         Returns
         -------
         ValueBuffer
+            The values and value references, ready for the fast getter/setter.
         """
         return ValueBuffer([self.variables[n] for n in names])
 
@@ -314,6 +316,7 @@ class FMUAdapter(ModelExchangeCalls):
         Returns
         -------
         callable
+            ``f()``: one FMI get call that fills *buf* in place.
         """
         return self._bind(buf, get=True)
 
@@ -328,6 +331,7 @@ class FMUAdapter(ModelExchangeCalls):
         Returns
         -------
         callable
+            ``f()``: one FMI set call from *buf*.
         """
         return self._bind(buf, get=False)
 
@@ -438,6 +442,7 @@ class FMUAdapter(ModelExchangeCalls):
         Returns
         -------
         callable
+            ``f(k, t, h)``; raises when the FMU discards or fails the step.
         """
         get, what = self._accessor(buf, True)
         if self.fmi3 or buf.type in ("String", "Boolean") or buf.n_vr == 0:
@@ -527,5 +532,6 @@ def adapter_for(handle: FMUHandle, instance_name: str = "plant") -> FMUAdapter:
     Returns
     -------
     FMUAdapter
+        The calls of the FMU's FMI version and interface behind one interface.
     """
     return FMUAdapter(handle, instance_name)

@@ -69,6 +69,7 @@ class ModelExchangeCalls:
         Returns
         -------
         ndarray
+            A view that the next call overwrites (copy it to keep it).
         """
         if self.n_states:
             self._check(self._get_x(self._c, self._x, self.n_states), "getContinuousStates")
@@ -94,6 +95,7 @@ class ModelExchangeCalls:
         Returns
         -------
         ndarray
+            A view that the next call overwrites (copy it to keep it).
         """
         if self.n_states:
             status = self._get_dx(self._c, self._dx, self.n_states)
@@ -107,6 +109,7 @@ class ModelExchangeCalls:
         Returns
         -------
         ndarray
+            A view that the next call overwrites (copy it to keep it).
         """
         if self.n_indicators:
             status = self._get_z(self._c, self._z, self.n_indicators)
@@ -120,6 +123,7 @@ class ModelExchangeCalls:
         Returns
         -------
         ndarray
+            The scale of each state for the integrator's error norm.
         """
         if not self.n_states:
             return np.ones(0)
@@ -136,6 +140,7 @@ class ModelExchangeCalls:
         Returns
         -------
         bool
+            True when the FMU asks for an event after this step.
 
         Raises
         ------
@@ -190,6 +195,8 @@ class ModelExchangeCalls:
         Returns
         -------
         EventInfo
+            Whether discrete states or continuous states changed, termination, and the next
+            time event.
         """
         values = nominals = False
         for _ in range(max_iterations):

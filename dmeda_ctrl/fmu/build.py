@@ -101,6 +101,8 @@ class ExportResult:
         Returns
         -------
         dict
+            The path (as text), FMI version, kind, identifier, interface, variables and
+            problems.
         """
         return {
             "path": str(self.path),
@@ -122,6 +124,7 @@ def fmi_header_dir() -> Path:
     Returns
     -------
     Path
+        The folder the C compiler is pointed at (``-I``).
     """
     import fmpy
 
@@ -156,6 +159,7 @@ def platform_folder(fmi: int) -> str:
     Returns
     -------
     str
+        The folder under ``binaries/`` the shared library goes into.
     """
     import fmpy
 
@@ -173,6 +177,7 @@ def fmi_version(fmi: Any) -> int:
     Returns
     -------
     int
+        The major version, 3 or 2.
     """
     text = str(fmi).strip()
     for major in (3, 2):
@@ -195,6 +200,7 @@ def interface_of(interface: Any, fmi: int) -> str:
     Returns
     -------
     str
+        ``"me"`` (Model Exchange) or ``"cs"`` (Co-Simulation).
     """
     if interface is None:
         return "me" if fmi == 3 else "cs"
@@ -261,6 +267,7 @@ def rk4_step_function(spec: ModelSpec) -> ca.Function:
     Returns
     -------
     casadi.Function
+        One classical RK4 step of the model with the inputs held, advancing x by h.
     """
     return model_functions(spec)[1]
 
@@ -442,6 +449,8 @@ def export_spec(
     Returns
     -------
     ExportResult
+        Where the FMU was written, what it holds and the validation's problems (none:
+        success).
 
     Raises
     ------
@@ -518,6 +527,7 @@ def validate_file(path: str | os.PathLike[str]) -> list[str]:
     Returns
     -------
     list of str
+        One line per problem found; empty when the FMU is valid.
     """
     from fmpy.validation import validate_fmu
 

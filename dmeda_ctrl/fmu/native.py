@@ -180,6 +180,8 @@ class NativeBlock(Block):
         Returns
         -------
         tuple
+            ``(array, slice)``: the values of *name* are ``array[slice]``, read in place by
+            the master.
         """
         i = self.output_names.index(name)
         return self.y, slice(i, i + 1)
@@ -195,6 +197,8 @@ class NativeBlock(Block):
         Returns
         -------
         tuple
+            ``(array, slice)``: the master writes the values of *name* into
+            ``array[slice]``.
         """
         i = self.input_names.index(name)
         return self.u, slice(i, i + 1)
@@ -205,6 +209,7 @@ class NativeBlock(Block):
         Returns
         -------
         callable
+            ``f(k, t)``, called by the master once the inputs of step k are set.
         """
         tbuf, call = self.stepper.args[2], self.stepper
 
@@ -220,6 +225,7 @@ class NativeBlock(Block):
         Returns
         -------
         callable
+            ``f(k, t, h)``, called by the master to move the block from *t* to *t + h*.
         """
         if self.stage:
             raise FMUInputError(f"{self.name}: a native block in stage coupling is advanced by the system")
@@ -246,6 +252,8 @@ class NativeBlock(Block):
         Returns
         -------
         list of (str, ndarray)
+            Column prefix and array of the outputs and of the states, copied into the result
+            at each communication point.
         """
         return [(f"{self.name}:y", self.y), (f"{self.name}:x", self.x)]
 
@@ -255,6 +263,7 @@ class NativeBlock(Block):
         Returns
         -------
         dict
+            JSON-ready: kind, state/input/output counts and the discretisation.
         """
         return {"kind": self.kind, "function": self.function.name(), "states": list(self.state_names)}
 
@@ -350,6 +359,7 @@ class SignalBlock(Block):
         Returns
         -------
         tuple
+            ``(row, slice)``: the values of *name* at the current step are ``row[slice]``.
         """
         i = self.output_names.index(name)
         return self.y, slice(i, i + 1)
@@ -360,6 +370,7 @@ class SignalBlock(Block):
         Returns
         -------
         callable
+            ``f(k, t, h)`` that does nothing (the table is indexed by step).
         """
         return _noop3
 
@@ -369,6 +380,7 @@ class SignalBlock(Block):
         Returns
         -------
         list of (str, ndarray)
+            Column prefix and array of the tabulated signal values.
         """
         return [(f"{self.name}:y", self.y)]
 

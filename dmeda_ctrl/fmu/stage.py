@@ -99,6 +99,7 @@ class StagePart:
         Returns
         -------
         ndarray
+            The states of every ME FMU, then of every native block.
         """
         parts = [b.adapter.get_states().copy() for b in self.fmus] + [b.x.copy() for b in self.natives]
         return _stack(parts)
@@ -116,6 +117,7 @@ class StagePart:
         Returns
         -------
         ndarray
+            The derivatives in the order of :meth:`states`.
         """
         self.evaluate(t, x)
         parts = [b.adapter.get_derivatives().copy() for b in self.fmus] + [
@@ -136,6 +138,7 @@ class StagePart:
         Returns
         -------
         ndarray
+            The event indicators of every ME FMU, concatenated.
         """
         self.evaluate(t, x)
         parts = [b.adapter.get_event_indicators().copy() for b in self.fmus]
@@ -159,6 +162,7 @@ class StagePart:
         Returns
         -------
         bool
+            True when any FMU asks for an event after this step.
         """
         flags = [b.adapter.completed_step() for b in self.fmus]
         return any(flags)
@@ -169,6 +173,7 @@ class StagePart:
         Returns
         -------
         EventInfo
+            Termination if any FMU asks for it, and the earliest next time event.
         """
         infos = []
         for b in self.fmus:
@@ -193,6 +198,7 @@ class StagePart:
         Returns
         -------
         ndarray
+            In the order of :meth:`states`.
         """
         parts = [b.adapter.get_nominals() for b in self.fmus] + [np.ones(b.x.size) for b in self.natives]
         return _stack(parts)
