@@ -157,6 +157,8 @@ class ADRCLoop:
         Returns
         -------
         casadi.Function
+            What :func:`~dmeda_ctrl.analysis.linearisation.linearise` and
+            :func:`~dmeda_ctrl.fmu.export.export_model` take.
         """
         return self.f
 

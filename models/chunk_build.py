@@ -100,6 +100,8 @@ def record_step(loop: ClosedLoop, dt: float, n_shift: int) -> ca.Function:
     Returns
     -------
     casadi.Function
+        The step the chunk repeats; ``y`` holds what is recorded of the sample the step
+        starts from.
     """
     t, p, noise = ca.SX.sym("t"), ca.SX.sym("p", loop.p0.size), ca.SX.sym("noise", 2)
     if n_shift == 0:
@@ -161,6 +163,7 @@ def recorded_outputs(loop: ClosedLoop, n_shift: int) -> tuple[str, ...]:
     Returns
     -------
     tuple of str
+        The groups computed in the chunk; the result fills the others from them.
     """
     skip = {"z2", "dvc"} | (
         {"tau_applied"} if applied_torque_source(loop, n_shift) != "tau_applied" else set()
@@ -185,6 +188,8 @@ def build_chunk(loop: ClosedLoop, dt: float, n_shift: int, m: int) -> ca.Functio
     Returns
     -------
     casadi.Function
+        ``m`` steps in one call, accumulating the state and stacking the records of every
+        step.
     """
     step = record_step(loop, dt, n_shift)
     base = max(2, math.ceil(math.sqrt(m)))
@@ -296,6 +301,7 @@ def single_step(loop: ClosedLoop, dt: float, n_shift: int) -> Callable[[], ca.Fu
     Returns
     -------
     callable
+        A factory, so the single step is built only when first needed.
     """
     f_noisy, core = loop.f_noisy, loop.core  # no reference to the loop: the caches stay weak
     n, w, n_p = loop.n_core, loop.delay_width, loop.p0.size

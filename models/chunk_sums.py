@@ -147,6 +147,7 @@ def sums_kernel() -> Callable[..., int] | None:
     Returns
     -------
     ctypes function or None
+        The C function to call through ctypes, or None (then the NumPy path runs).
     """
     with _LOCK:
         if not _KERNEL:
@@ -212,6 +213,7 @@ def native_sums(
     Returns
     -------
     ndarray (len(SUMS),)
+        Equal to :func:`numpy_sums` up to rounding.
 
     Raises
     ------
@@ -292,6 +294,7 @@ def numpy_sums(
     Returns
     -------
     ndarray (len(SUMS),)
+        The reference implementation the compiled kernel is tested against.
     """
     out = np.zeros(len(SUMS))
     ex, ey, eth = errors[:, 0], errors[:, 1], errors[:, 2]

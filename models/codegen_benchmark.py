@@ -43,6 +43,7 @@ def benchmark_loop() -> ADRCLoop:
     Returns
     -------
     ADRCLoop
+        The loop whose generated C code ``dmeda bench codegen`` times.
     """
     x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 0)
     f = ca.Function(

@@ -268,6 +268,7 @@ class CCode:
         Returns
         -------
         dict
+            What :func:`write_c` writes: the header, the source, a README and a Makefile.
         """
         return {
             f"{self.prefix}.h": self.header,
@@ -353,6 +354,7 @@ def generate_c(controller: Any, precision: str = "double", prefix: str = "ctrl")
     Returns
     -------
     CCode
+        The header and the source, with the design described in the header's comment.
 
     Raises
     ------

@@ -173,6 +173,8 @@ def compile_function(
     Returns
     -------
     CompiledFunction
+        The Function to call (native when compilation succeeded), whether it is compiled or
+        came from the cache, and the seconds it took.
     """
     start = time.perf_counter()
     cc = _compiler()
@@ -217,6 +219,8 @@ def compile_cached(
     Returns
     -------
     CompiledFunction
+        The Function to call (native when compilation succeeded), whether it came from the
+        cache, and the seconds it took.
     """
     start = time.perf_counter()
     cc = _compiler()

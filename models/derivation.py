@@ -211,6 +211,8 @@ def derive_robot(
     Returns
     -------
     DerivedRobotModel
+        The symbolic matrices of the general and the reduced model (M, B, A, S, …) and the
+        Functions evaluating them and the dynamics.
     """
     a_val = (
         None if reference_offset is None else require_finite("reference_offset", reference_offset, ModelError)

@@ -224,6 +224,7 @@ class FixedStepSimulator:
         Returns
         -------
         callable
+            It writes into the arrays it is given (no allocation per call).
         """
         native = self.native
         if native is not None:
@@ -296,6 +297,7 @@ class FixedStepSimulator:
         Returns
         -------
         casadi.Function
+            One call runs the chunk for every parameter set.
         """
         key = (int(runs), int(threads))
         with _LOCK:
@@ -337,6 +339,8 @@ def fixed_step_simulator(
     Returns
     -------
     FixedStepSimulator
+        The same simulator for the same loop, step and options (a cache keyed on their
+        content).
     """
     if delay_method not in DELAY_METHODS:
         raise ModelError(f"delay_method must be one of {', '.join(DELAY_METHODS)}, got {delay_method!r}")

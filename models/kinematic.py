@@ -237,6 +237,8 @@ def kinematic_model(gains: KinematicGains | None = None) -> KinematicModel:
     Returns
     -------
     KinematicModel
+        The control law ``vc = f(q, ref)``, its exact time derivative and the tracking
+        errors, as CasADi Functions.
     """
     gains = gains or KinematicGains()
     if not isinstance(gains, KinematicGains):

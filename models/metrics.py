@@ -100,6 +100,7 @@ def position_error(t: ArrayLike, x: ArrayLike, y: ArrayLike, x_r: ArrayLike, y_r
     Returns
     -------
     ndarray (N,)
+        The distance to the reference [m].
     """
     n = _series("t", t).size
     parts = [_series(name, v, n) for name, v in (("x", x), ("y", y), ("x_r", x_r), ("y_r", y_r))]
@@ -304,6 +305,8 @@ def tracking_metrics(
     Returns
     -------
     TrackingMetrics
+        The errors (maximum, RMS, final), overshoot, ITAE and disturbance-estimation errors
+        of the run.
 
     Raises
     ------

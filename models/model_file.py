@@ -60,6 +60,7 @@ def identifier_from(path: Any) -> str:
     Returns
     -------
     str
+        Valid as a C and a Python identifier.
     """
     stem = re.sub(r"\W", "_", Path(path).stem, flags=re.ASCII) or "model"
     return stem if not stem[0].isdigit() else f"m_{stem}"

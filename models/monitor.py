@@ -263,6 +263,7 @@ class DivergenceMonitor:
         Returns
         -------
         float
+            The step [s] the error message suggests.
         """
         if self.dt is None:
             return 1e-3
@@ -303,6 +304,7 @@ class DivergenceMonitor:
         Returns
         -------
         dict
+            JSON-ready, kept in the run's ``meta``.
         """
         return {
             "probes": self.probes,
@@ -616,6 +618,8 @@ def divergence_monitor(
     Returns
     -------
     DivergenceMonitor
+        Watches the run's states and raises :class:`~dmeda_ctrl.errors.DivergenceError` with
+        the time and the reason.
     """
     begin = time.thread_time()
     o = options or _DEFAULT_OPTIONS

@@ -131,6 +131,7 @@ def chunk_source(step: ca.Function, groups: Sequence[ChunkGroup], n_record: int)
     Returns
     -------
     str
+        C99 source, compiled by :func:`load_chunk`.
     """
     xg = [g for g in groups if g.source == "x"]
     yg = [g for g in groups if g.source == "y"]
@@ -336,10 +337,6 @@ class NativeChunk:
         extremes : int or None
             Address of the extremes (None: not computed).
 
-        Returns
-        -------
-        None
-
         Raises
         ------
         ModelError
@@ -371,6 +368,7 @@ def load_chunk(
     Returns
     -------
     NativeChunk
+        The loaded driver, called like the CasADi chunk it replaces.
 
     Raises
     ------

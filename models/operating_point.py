@@ -44,6 +44,7 @@ def is_adrc_loop(loop: Any) -> bool:
     Returns
     -------
     bool
+        Whether the operating point is given on the plant's states.
     """
     return (
         callable(getattr(loop, "x0", None))
@@ -170,6 +171,7 @@ def operating_point(
     Returns
     -------
     (ndarray, ndarray, ndarray, float)
+        ``(x0, u0, p0, residual)``: a residual above :data:`EQUILIBRIUM_TOL` is refused.
 
     Raises
     ------

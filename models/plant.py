@@ -249,6 +249,7 @@ class PlantModel:
         Returns
         -------
         ndarray (5,)
+            ``(ẋ, ẏ, θ̇, v̇, ω̇)``.
         """
         w = np.zeros(self.disturbances.size) if w is None else w
         p = self.p0 if p is None else p

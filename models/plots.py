@@ -113,6 +113,7 @@ def tracking_figure(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (not shown; :func:`save_figure` writes it).
 
     Raises
     ------
@@ -177,6 +178,7 @@ def comparison_figure(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (not shown; :func:`save_figure` writes it).
     """
     t = _times(t)
     rf = _finite("refs", refs, t.size, 5)
@@ -221,6 +223,7 @@ def disturbance_figure(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (not shown; :func:`save_figure` writes it).
     """
     t = _times(t)
     zz, xx = _finite("z2", z2, t.size, 1), _finite("xt", xt, t.size, 1)

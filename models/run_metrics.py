@@ -228,6 +228,8 @@ class MetricsAccumulator:
         Returns
         -------
         TrackingMetrics
+            The numbers :func:`~.metrics.tracking_metrics` gives on the whole series, up to
+            rounding.
         """
         s = self._s
         if s["ep"].count == 0:

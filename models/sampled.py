@@ -139,6 +139,7 @@ def simulate_sampled(
     Returns
     -------
     SampledSimulation
+        The time series of the run with the controller sampled, and its metrics.
 
     Raises
     ------

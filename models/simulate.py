@@ -78,6 +78,7 @@ def cvodes_wall_time() -> float:
     Returns
     -------
     float
+        Seconds.
     """
     env = os.environ.get("DMEDA_CVODES_WALL_TIME", "").strip()
     if not env:

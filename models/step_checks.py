@@ -119,6 +119,7 @@ def round_down(x: float) -> float:
     Returns
     -------
     float
+        Never larger than *x*.
     """
     if not (x > 0 and math.isfinite(x)):
         return 1e-4

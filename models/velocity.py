@@ -268,6 +268,7 @@ def available_velocity_controllers() -> tuple[str, ...]:
     Returns
     -------
     tuple of str
+        The names :func:`get_velocity_controller` accepts.
     """
     return VELOCITY_CONTROLLERS.names()
 
@@ -285,6 +286,7 @@ def get_velocity_controller(name: str, config: Config | None = None) -> Velocity
     Returns
     -------
     VelocityControllerModel
+        The controller, ready for :func:`~.closed_loop.closed_loop`.
 
     Raises
     ------
