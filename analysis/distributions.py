@@ -86,6 +86,7 @@ class Distribution:
         Returns
         -------
         ndarray
+            Samples of the distribution, one per entry of *u*.
         """
         u = np.clip(np.asarray(u, dtype=float), 1e-12, 1.0 - 1e-12)
         if self.kind == "normal":
@@ -109,6 +110,7 @@ class Distribution:
         Returns
         -------
         tuple of float
+            ``(low, high)``.
         """
         if self.kind == "normal":
             return self.a - 3 * self.b, self.a + 3 * self.b

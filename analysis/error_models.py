@@ -160,6 +160,8 @@ def straight_line_kinematic_poles(gains: KinematicGains, v_ref: float) -> np.nda
     Returns
     -------
     ndarray of complex
+        The kinematic loop's poles on a straight line: the cross-check of the linearised
+        model.
     """
     v = _finite("v_ref", v_ref)
     poles = np.concatenate(([-gains.kx + 0j], np.roots([1.0, v * gains.ktheta, v * v * gains.ky])))
@@ -251,6 +253,7 @@ def tracking_error_loop(
     Returns
     -------
     ErrorLoop
+        The loop in error coordinates, whose equilibrium is zero error.
     """
     config = config or default_config()
     gains = eso or config.eso
@@ -325,6 +328,7 @@ def tracking_error_model(
     Returns
     -------
     LinearisationResult
+        A, B, C, D with the state names, at zero error.
 
     Raises
     ------

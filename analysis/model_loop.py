@@ -76,6 +76,7 @@ class ModelLoopAnalysis:
         Returns
         -------
         dict
+            The point, the poles, the verdict and the margins of each channel (JSON-ready).
         """
         lin = self.linear
         return {
@@ -159,6 +160,7 @@ def analyse_model_loop(ml: ModelLoop, omega: np.ndarray | None = None) -> ModelL
     Returns
     -------
     ModelLoopAnalysis
+        The stability of the linearised loop and the margins of each control channel.
 
     Raises
     ------

@@ -55,6 +55,7 @@ def simulated_square_wave_error(
     Returns
     -------
     (SquareWaveError, SimulationResult)
+        The error measured on the nonlinear simulation, and the simulation itself.
     """
     config = config or default_config()
     if gains is not None:

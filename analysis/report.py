@@ -67,6 +67,7 @@ def eso_choice(choice: str | ESOGains, config: Config | None = None) -> ESOGains
     Returns
     -------
     ESOGains
+        The gains the report analyses.
 
     Raises
     ------

@@ -74,6 +74,7 @@ def batch_task(
     Returns
     -------
     BatchResult
+        The metrics and divergence of the task's runs.
     """
     loop = spec.build()
     noisy = loop.options.noise > 0
@@ -157,6 +158,7 @@ def merge_batches(parts: list[BatchResult]) -> BatchResult:
     Returns
     -------
     BatchResult
+        The runs in task order, as if simulated in one batch.
     """
     first = parts[0]
     return BatchResult(
@@ -196,6 +198,7 @@ def evaluate_study(
     Returns
     -------
     BatchResult
+        Every run's metrics, in the order of the parameter sets (whatever the executor).
     """
     size = run["task_runs"]
     tasks = [
