@@ -33,6 +33,7 @@ def relative_difference(a: ArrayLike, b: ArrayLike) -> float:
     Returns
     -------
     float
+        0 for equal arrays; absolute for small values, relative for large ones.
     """
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if a.shape != b.shape:

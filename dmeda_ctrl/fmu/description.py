@@ -46,6 +46,7 @@ def interface_name(interface: str) -> str:
     Returns
     -------
     str
+        The element's tag.
     """
     return {"me": "ModelExchange", "cs": "CoSimulation"}[interface]
 
@@ -340,6 +341,7 @@ def model_description_xml(spec: ModelSpec, fmi: int, interface: str, token: str,
     Returns
     -------
     str
+        The XML document as text (UTF-8 when written).
     """
     if interface not in INTERFACES:
         raise ValueError(f"interface must be 'me' or 'cs', got {interface!r}")
@@ -360,6 +362,7 @@ def build_description_xml(spec: ModelSpec) -> str:
     Returns
     -------
     str
+        The XML document as text.
     """
     return "\n".join(
         [

@@ -203,6 +203,7 @@ def build_closed_loop(
     Returns
     -------
     ClosedLoop
+        The closed loop with *reference* and *config*.
     """
     return closed_loop(config or default_config(), reference=reference, disturbance_spec=disturbance)
 

@@ -86,6 +86,7 @@ def resolve_mapping(mapping: Mapping[str, str] | None) -> dict[str, str]:
     Returns
     -------
     dict
+        Every canonical name with the FMU variable it is read from or written to.
     """
     mapping = dict(mapping or {})
     for key, value in mapping.items():
@@ -112,6 +113,8 @@ def controller_function(loop: Any) -> ca.Function:
     Returns
     -------
     casadi.Function
+        The controller of the closed loop with the plant cut out: measurements in, torques
+        out.
     """
     if loop.n_states != loop.n_core:
         raise ModelError(
@@ -162,6 +165,8 @@ def controller_block(loop: Any, name: str = "ctrl", p: Any = None, x0: Any = Non
     Returns
     -------
     NativeBlock
+        A block named *name* whose inputs are the plant's measurements and whose outputs are
+        the torques.
     """
     fun = controller_function(loop)
     n_plant = PLANT_STATES.size

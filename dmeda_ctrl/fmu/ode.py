@@ -225,6 +225,8 @@ def model_spec(
     Returns
     -------
     ModelSpec
+        The variables, their names, units and start values, and the Functions the FMU's C
+        code is generated from.
 
     Raises
     ------

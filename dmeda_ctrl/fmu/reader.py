@@ -182,6 +182,7 @@ class FMUHandle:
         Returns
         -------
         int
+            The number the FMU uses for the variable.
         """
         try:
             return self.variables[name].valueReference

@@ -61,6 +61,7 @@ class SystemResult:
         Returns
         -------
         dict
+            Column name -> ndarray (N,), in the order a CSV writes them.
         """
         return {"time": self.time, **flat_columns(self.outputs.items())}
 
@@ -85,6 +86,7 @@ class SystemResult:
         Returns
         -------
         dict
+            ``"instance.output"`` -> value at the last communication point.
         """
         return {k: _jsonable(v[-1]) for k, v in self.outputs.items()}
 
@@ -94,6 +96,8 @@ class SystemResult:
         Returns
         -------
         dict
+            Start and end time, samples, how the run ended, the final values and ``meta``
+            (JSON-ready).
         """
         return {
             "t_start": float(self.time[0]),

@@ -87,6 +87,7 @@ def plant_spec(
     Returns
     -------
     ModelSpec
+        What :func:`~.export.export_plant_fmu` compiles.
     """
     plant = plant_model(params or RobotParameters())
     inputs = plant_input_layout()

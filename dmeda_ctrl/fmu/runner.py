@@ -46,6 +46,7 @@ def run_system(system: SystemParts, t0: float, h: float, n_steps: int) -> System
     Returns
     -------
     SystemResult
+        The communication times, outputs and native states, and how the run ended.
     """
     wall = time.perf_counter()
     plan = RunPlan(system, t0, h, n_steps)
@@ -256,6 +257,7 @@ def build_result(
     Returns
     -------
     SystemResult
+        The communication times, outputs and native states, and how the run ended.
     """
     n = k_done + 1
     by_key = {key: arr[:n] for key, _, arr in recs}

@@ -42,6 +42,7 @@ def input_table(t: Any, **signals: Any) -> np.ndarray:
     Returns
     -------
     structured ndarray
+        What ``fmpy.simulate_fmu(input=…)`` takes.
     """
     t = np.asarray(t, dtype=float)
     dtype = [("time", float)] + [(name, float) for name in signals]

@@ -154,6 +154,7 @@ class ModelSpec:
         Returns
         -------
         tuple of FMUVariable
+            The FMU's scalar variables in value-reference order.
         """
         return self.states + self.inputs + self.parameters + self.outputs
 
@@ -199,6 +200,7 @@ class ModelSpec:
         Returns
         -------
         int
+            The number the FMU's C code uses for the variable.
         """
         if name == "time":
             return 0
@@ -222,6 +224,7 @@ class ModelSpec:
         Returns
         -------
         list of float
+            One start value per value reference (the FMU's initial value array).
         """
         values = [0.0] * self.n_values
         values[0] = float(self.start_time)

@@ -82,6 +82,7 @@ class BaseUnit:
         Returns
         -------
         str
+            The element as modelDescription text.
         """
         attrs = [f'{b}="{e}"' for b, e in zip(_BASE, self.exponents) if e]
         if self.factor != 1.0:
@@ -111,6 +112,7 @@ def parse_unit(unit: str, what: str = "unit") -> BaseUnit:
     Returns
     -------
     BaseUnit
+        The exponents of the SI base units, factor and offset of the unit.
 
     Raises
     ------
