@@ -62,6 +62,7 @@ def check_output_file(
     Returns
     -------
     Path
+        The path, checked (nothing is written).
 
     Raises
     ------
@@ -159,6 +160,7 @@ class OutputFiles:
         Returns
         -------
         list of Path
+            The files a command may write, in the order declared.
         """
         return list(self._targets.values())
 
@@ -173,6 +175,7 @@ class OutputFiles:
         Returns
         -------
         bool
+            Whether *path* may be written.
         """
         return os.path.realpath(path) in self._targets
 

@@ -114,6 +114,7 @@ def check_output_directory(path: _PathLike, force: bool = False) -> Path:
     Returns
     -------
     Path
+        The folder, checked (nothing is written).
 
     Raises
     ------

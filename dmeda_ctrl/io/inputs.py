@@ -42,6 +42,7 @@ def read_bytes_file(
     Returns
     -------
     bytes
+        The file's contents.
     """
     limit = limit_value("input_bytes") if limit is None else int(limit)
     name = os.fspath(path)
@@ -93,6 +94,7 @@ def read_text_file(
     Returns
     -------
     str
+        The file's text.
     """
     data = read_bytes_file(path, what, error, limit)
     try:

@@ -127,5 +127,6 @@ def dumps_json(obj: Any, indent: int | None = None) -> str:
     Returns
     -------
     str
+        Strict JSON (no ``NaN``/``Infinity`` tokens): NaN is written as ``null``, infinities as ``"inf"``/``"-inf"``.
     """
     return json.dumps(to_jsonable(obj), indent=indent, allow_nan=False)

@@ -129,6 +129,8 @@ def fmu_temp_prefix(tag: str = "") -> str:
     Returns
     -------
     str
+        A prefix that names the process, so that only the folders of ended processes are
+        cleaned up later.
     """
     return f"{FMU_TEMP_PREFIX}{os.getpid()}_{tag}"
 
