@@ -493,6 +493,7 @@ def _registry_factory(name: str, label: str) -> Callable[[Config], VelocityContr
     Returns
     -------
     VelocityControllerModel
+        The velocity controller, ready for :func:`~.closed_loop.closed_loop`.
     """
     return factory
 
