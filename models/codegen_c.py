@@ -25,7 +25,8 @@ per instruction, every intermediate a ``const`` local (single assignment).  Henc
   in extended precision (``FLT_EVAL_METHOD == 0``, as on x86-64 and ARMv7-M/v8 FPUs).
 * **float**: the same statements with the constants rounded to float; :func:`emulate`
   evaluates the instruction list in NumPy ``float32`` and matches the C bit for bit; the
-  difference to the double design is bounded in the tests and the deployment docs.
+  relative difference to the double design must stay within
+  :data:`~.codegen_run.FLOAT_BOUND` (:func:`~.codegen_run.verify_c` checks it).
 * Limits use ``fmin``/``fmax`` written as small static functions (NaN rule of C99's), so a
   linear controller needs no ``<math.h>``; only operations the model itself uses
   (``sin``, ``sqrt`` …) include it and need ``-lm``.

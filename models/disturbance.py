@@ -170,6 +170,7 @@ class DisturbancePart:
             return (self.time,) if self.time <= t_end and self.amplitude != 0 else ()
         if self.kind != "square" or self.amplitude == 0 or t_end < self.time:
             return ()
+        # + 1e-12: an edge at t_end (up to the rounding of the division) is still counted
         count = int(math.floor((t_end - self.time) / (0.5 * self.period) + 1e-12))
         return tuple(self.time + 0.5 * self.period * k for k in range(count + 1))
 

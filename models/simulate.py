@@ -122,6 +122,8 @@ def check_run(duration: Any, dt: Any, method: str = "rk4", delay: float = 0.0) -
         raise ModelError(f"dt ({dt:g} s) must be smaller than the duration ({duration:g} s)")
     if delay >= duration:
         raise ModelError(f"the delay ({delay:g} s) must be shorter than the duration ({duration:g} s)")
+    # - 1e-9: a duration that is a whole number of steps up to rounding (1.0 / 0.1 is
+    # 10.000000000000002 in floats) must not get an extra step from the ceil below
     n_steps = duration / dt - 1e-9
     check_limit("samples", n_steps + 1, f"a simulation of {duration:g} s at dt = {dt:g} s")
     return duration, dt, int(math.ceil(n_steps))
@@ -387,6 +389,7 @@ def _pieces(times: np.ndarray, bounds: list[float], dt: float) -> list[tuple[flo
     out = []
     size = max(1, min(_CVODES_PIECE, int(round(_CVODES_PIECE_SECONDS / dt))))
     for a, b in zip(bounds[:-1], bounds[1:]):
+        # relative slack: a sample time equal to the bound b up to rounding belongs to this piece
         idx = np.flatnonzero((times > a) & (times <= b + 1e-12 * max(1.0, abs(b))))
         start = a
         for k in range(0, max(idx.size, 1), size):

@@ -80,6 +80,9 @@ def unstable_modes(dt: float, eig: np.ndarray) -> np.ndarray:
     """
     z = dt * eig
     amp = np.abs(rk4_amplification(z))
+    # 1 + 1e-9: a marginal mode (|R| = 1 up to rounding) is not a blow-up; 1.05·e^{Re z}: a
+    # mode whose RK4 growth stays within 5 % of the exact |e^{dt·λ}| is the ODE's own growth,
+    # not the integrator's; Re z is capped at 700 because e^z overflows a double above ~709
     return (amp > 1.0 + 1e-9) & (amp > 1.05 * np.exp(np.minimum(z.real, 700.0)))
 
 
