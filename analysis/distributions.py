@@ -88,6 +88,7 @@ class Distribution:
         ndarray
             Samples of the distribution, one per entry of *u*.
         """
+        # kept off 0 and 1, where the quantile functions are -inf / +inf
         u = np.clip(np.asarray(u, dtype=float), 1e-12, 1.0 - 1e-12)
         if self.kind == "normal":
             from scipy.special import ndtri
