@@ -4,8 +4,8 @@ One interface for the co-simulation master whatever the FMU is. Instantiation go
 FMPy's public classes (``FMU2Model``, ``FMU2Slave``, ``FMU3Model``, ``FMU3Slave``: callbacks,
 resource location); every other FMI call goes through this module's own ``ctypes`` binding
 of the FMU's shared library with the C signatures of the standard, so no private FMPy
-attribute is used (the package's declared lower bound, FMPy 0.3.20, and 0.3.32 both pass the
-FMU test-suite). Value-reference and value buffers are ctypes arrays allocated once
+attribute is used and the calls do not change with the FMPy version (the lowest supported
+one is the lower bound declared in ``pyproject.toml``, 0.3.30). Value-reference and value buffers are ctypes arrays allocated once
 (:class:`ValueBuffer`), so a communication step costs a handful of foreign calls.
 
 Statuses are named (``Discard``, ``Error``, ...), never shown as numbers. A terminate request

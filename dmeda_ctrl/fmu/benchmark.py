@@ -67,7 +67,7 @@ def hand_loop(fmu_path: str | Path, loop: Any, duration: float, step: float) -> 
         ``loop_seconds``, ``steps``, ``states`` (final plant state), ``position``
         (x, y history for the cross-check).
     """
-    n = int(math.ceil(duration / step - 1e-9))
+    n = int(math.ceil(duration / step - 1e-9))  # - 1e-9: no extra step from 1.0 / 0.1 = 10.000000000000002
     t0 = float(loop.t0)
     grid = t0 + step * np.arange(n + 1)
     w = np.ascontiguousarray(loop.disturbance.profile.sample(grid))

@@ -375,9 +375,10 @@ class System:
         """
         duration = require_positive("duration", duration, error=FMUInputError)
         step = require_positive("step", step, error=FMUInputError)
+        # relative slack: a step equal to the duration up to rounding is one whole step
         if step > duration * (1 + 1e-12):
             raise FMUInputError(f"step ({step:g} s) must not exceed the duration ({duration:g} s)")
-        n_steps = int(math.ceil(duration / step - 1e-9))
+        n_steps = int(math.ceil(duration / step - 1e-9))  # - 1e-9: 1.0 / 0.1 is 10, not 11 steps
         check_limit("samples", n_steps + 1, f"co-simulating {duration:g} s at a step of {step:g} s")
         if not self._checked:
             self.check()
