@@ -83,6 +83,21 @@ class BatchResult:
         Signal name -> ndarray (N, len(trace_times)) (empty without traces).
     meta : dict
         Duration, dt, runs per call, threads, ...
+
+    See Also
+    --------
+    simulate_batch : Builds it.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> loop = dc.closed_loop(reference="line")
+    >>> batch = dc.simulate_batch(loop, [{"kv": 80.0}, {"kv": 120.0}], 0.2, dt=0.002, threads=1)
+    >>> batch.metric("position_error_max").shape
+    (2,)
+    >>> row = batch.rows()[0]
+    >>> row["kv"], row["diverged"]
+    (80.0, False)
     """
 
     parameters: np.ndarray

@@ -282,6 +282,21 @@ class ESODesign:
     states : Layout
         Names of ``z`` (``<prefix>1 … <prefix>n``; the last estimates the total
         disturbance f).
+
+    See Also
+    --------
+    design_eso : Builds it.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> eso = dc.design_eso(2, b0=1.0, bandwidth=40.0)
+    >>> eso.relative_degree, eso.gains
+    (1, (80.0, 1600.0))
+    >>> eso.to_gains()                             # the robot's ESO form of an order-2 design
+    ESOGains(beta1=80.0, beta2=1600.0, alpha=1.0, delta=0.01)
+    >>> eso.function([0.0, 0.0], 1.0, 0.0).full().ravel().tolist()   # ż for an output error of 1
+    [80.0, 1600.0]
     """
 
     order: int

@@ -91,6 +91,21 @@ class Reference:
     table : ReferenceTable or None
         The samples a table reference was built from (θ unwrapped); ``None`` for analytic
         references.
+
+    See Also
+    --------
+    line_reference, circle_reference, load_reference : The ways to make one.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmeda_ctrl as dc
+    >>> ref = dc.circle_reference(radius=2.0, speed=0.5)
+    >>> ref.sample(np.array([0.0, 1.0, 2.0])).shape        # one row (x, y, θ, v, ω, v̇, ω̇) per time
+    (3, 7)
+    >>> table = ref.to_table(np.linspace(0.0, 4.0, 5))      # samples to save as a file
+    >>> table.duration, table.name
+    (4.0, 'circle')
     """
 
     function: ca.Function
