@@ -75,6 +75,23 @@ class LinearisationResult:
     residual : numpy.ndarray
         ``f`` evaluated at the point (zero at an equilibrium; along a trajectory it is the
         nominal motion).
+
+    See Also
+    --------
+    linearise_function : Builds it.
+    linearise : The same as a python-control ``StateSpace``.
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.analysis.linearisation import linearise_function
+    >>> from dmeda_ctrl.models.plant import plant_model
+    >>> plant = plant_model()
+    >>> point = {"x": [0, 0, 0, 0.5, 0], "u": [0, 0], "p": plant.p0, "w": [0] * 5}
+    >>> lin = linearise_function(plant, point, states="x", inputs=("u",))
+    >>> lin.A.shape, lin.input_names
+    ((5, 5), ('tau_r', 'tau_l'))
+    >>> lin.to_statespace().nstates
+    5
     """
 
     A: np.ndarray

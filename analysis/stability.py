@@ -210,6 +210,20 @@ class StabilityResult:
         Lyapunov certificate (when requested).
     state_names : tuple of str
         Names of the states (for reporting).
+
+    See Also
+    --------
+    stability : Builds it.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> result = dc.stability([[0.0, 1.0], [-4.0, -0.5]])
+    >>> mode = result.modes()[0]
+    >>> round(mode["damping"], 3), round(mode["time_constant_s"], 3)     # 1 / |Re λ| = 4 s
+    (0.125, 4.0)
+    >>> result.lyapunov.certified
+    True
     """
 
     eigenvalues: np.ndarray
@@ -481,6 +495,20 @@ class MarginResult:
     closed_loop_reason : str
         Why (:func:`stability_reason` of the closed loop, with the loop's state names): an
         uncontrolled integrator reads ``marginally stable: pole 0 from theta (not fed back)``.
+
+    See Also
+    --------
+    stability_margins : Builds it.
+
+    Examples
+    --------
+    >>> import control as ct
+    >>> import dmeda_ctrl as dc
+    >>> margins = dc.stability_margins(ct.tf([4.0], [1.0, 3.0, 3.0, 1.0]))    # 4 / (s + 1)³
+    >>> round(float(margins.gain_margin), 3), round(float(margins.phase_crossover_rad_s), 3)  # 8/4 at √3
+    (2.0, 1.732)
+    >>> margins.to_dict()["closed_loop_stable"]
+    True
     """
 
     gain_margin: float
