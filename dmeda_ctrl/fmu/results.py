@@ -42,6 +42,24 @@ class SystemResult:
         ended the run early; the arrays then end at the last complete communication point.
     meta : dict
         Steps, step, order, coupling, wall time, steps per second, per-block facts.
+
+    See Also
+    --------
+    dmeda_ctrl.fmu.system.System.run : Builds it.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> import dmeda_ctrl as dc
+    >>> x, u, t, p = ca.SX.sym("x"), ca.SX.sym("u", 0), ca.SX.sym("t"), ca.SX.sym("p", 0)
+    >>> decay = dc.NativeBlock("d", ca.Function("decay", [x, u, t, p], [x, -x]), inputs=[],
+    ...                        outputs=["y"], states=["x"], x0=[1.0])
+    >>> with dc.System([decay], []) as system:
+    ...     result = system.run(1.0, 0.1)
+    >>> result.time.size, round(result.final()["d.y"], 4)                  # e^-1 = 0.3679
+    (11, 0.3679)
+    >>> list(result.columns())
+    ['time', 'd.y']
     """
 
     time: np.ndarray

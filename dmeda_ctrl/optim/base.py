@@ -92,6 +92,17 @@ class OptimizeResult:
         Wall time of the run.
     stop_reason : str
         Which termination criterion fired.
+
+    See Also
+    --------
+    minimize : Builds it.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> result = dc.minimize(lambda x: float(abs(x[0] - 2.0)), [0.0], [5.0], max_evaluations=500, seed=3)
+    >>> round(float(result.x_best[0]), 2), result.history.shape[1]
+    (2.0, 3)
     """
 
     x_best: np.ndarray
