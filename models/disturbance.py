@@ -293,6 +293,14 @@ def zero() -> DisturbanceProfile:
     -------
     DisturbanceProfile
         The profile without any term.
+
+    See Also
+    --------
+    step : A step on one channel.
+    square_wave : A square wave on one channel.
+    sine : A sinusoid on one channel.
+    acceleration : A constant added acceleration.
+    disturbance_from_spec : The named disturbances of the closed loop.
     """
     return DisturbanceProfile()
 
@@ -317,6 +325,14 @@ def step(amplitude: float, time: float, channel: str | int) -> DisturbanceProfil
     -------
     DisturbanceProfile
         A profile of one term (combine profiles with ``+``).
+
+    See Also
+    --------
+    zero : No disturbance.
+    square_wave : A square wave on one channel.
+    sine : A sinusoid on one channel.
+    acceleration : A constant added acceleration.
+    disturbance_from_spec : The named disturbances of the closed loop.
     """
     part = DisturbancePart("step", channel_index(channel), amplitude, time=time)
     return _single(part, f"step({part.amplitude:g} at {part.time:g} s on {_CHANNELS[part.channel]})")
@@ -345,6 +361,14 @@ def square_wave(
     -------
     DisturbanceProfile
         A profile of one term (combine profiles with ``+``).
+
+    See Also
+    --------
+    zero : No disturbance.
+    step : A step on one channel.
+    sine : A sinusoid on one channel.
+    acceleration : A constant added acceleration.
+    disturbance_from_spec : The named disturbances of the closed loop.
     """
     part = DisturbancePart("square", channel_index(channel), amplitude, time=start, period=period)
     return _single(part, f"square(±{part.amplitude:g}, {part.period:g} s on {_CHANNELS[part.channel]})")
@@ -368,6 +392,14 @@ def sine(amplitude: float, frequency_hz: float, channel: str | int, phase: float
     -------
     DisturbanceProfile
         A profile of one term (combine profiles with ``+``).
+
+    See Also
+    --------
+    zero : No disturbance.
+    step : A step on one channel.
+    square_wave : A square wave on one channel.
+    acceleration : A constant added acceleration.
+    disturbance_from_spec : The named disturbances of the closed loop.
     """
     part = DisturbancePart("sine", channel_index(channel), amplitude, frequency_hz=frequency_hz, phase=phase)
     return _single(part, f"sine({part.amplitude:g}, {part.frequency_hz:g} Hz on {_CHANNELS[part.channel]})")
@@ -387,6 +419,14 @@ def acceleration(value: float, channel: str | int = "accel_v") -> DisturbancePro
     -------
     DisturbanceProfile
         A profile of one term (combine profiles with ``+``).
+
+    See Also
+    --------
+    zero : No disturbance.
+    step : A step on one channel.
+    square_wave : A square wave on one channel.
+    sine : A sinusoid on one channel.
+    disturbance_from_spec : The named disturbances of the closed loop.
     """
     part = DisturbancePart("constant", channel_index(channel), require_finite("value", value))
     return _single(part, f"constant({part.amplitude:g} on {_CHANNELS[part.channel]})")

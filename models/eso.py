@@ -226,6 +226,11 @@ def eso_model(gains: ESOGains | None = None) -> ESOModel:
     -------
     ESOModel
         The observer of both velocity channels as CasADi Functions, with its state layout.
+
+    See Also
+    --------
+    design_eso : An observer of one channel and any order.
+    dmeda_ctrl.analysis.observer.analyse_observer : Poles, bandwidth and noise gain of the gains.
     """
     gains = gains or ESOGains()
     if not isinstance(gains, ESOGains):
@@ -253,6 +258,10 @@ def bandwidth_gains(order: int, bandwidth: float) -> tuple[float, ...]:
     -------
     tuple of float
         ``(β_1, …, β_n)``; the error dynamics have the n-fold pole ``−ω_o``.
+
+    See Also
+    --------
+    design_eso : An observer with these gains.
     """
     n = require_int("order", order, 2, MAX_ESO_ORDER, ModelError)
     w = require_positive("bandwidth", bandwidth, ModelError)

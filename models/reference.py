@@ -374,6 +374,11 @@ def table_reference(
     ------
     ReferenceFileError
         Unequal lengths, fewer than 2 samples, non-finite values, non-increasing *t*.
+
+    See Also
+    --------
+    reference_from_table : From a :class:`~dmeda_ctrl.reference_table.ReferenceTable`.
+    load_reference : From a file.
     """
     table = ReferenceTable(t, x, y, theta, v, omega, dv=dv, domega=domega, meta=meta or {}, name=name)  # type: ignore[arg-type]
     return reference_from_table(table, method=method)
@@ -421,6 +426,11 @@ def reference_from_table(
     -------
     Reference
         The table's trajectory, interpolated between its samples.
+
+    See Also
+    --------
+    table_reference : From the sample arrays.
+    load_reference : From a file.
     """
     table = data if isinstance(data, ReferenceTable) else ReferenceTable.from_mapping(data, where)
     return Reference(
@@ -495,6 +505,10 @@ def save_reference(
     -------
     Path
         The file written.
+
+    See Also
+    --------
+    load_reference : Reads the file back.
     """
     if isinstance(reference_or_table, Reference):
         table = reference_or_table.to_table(times)
@@ -531,6 +545,10 @@ def reference_from_spec(spec: str, method: str = "interpolant") -> Reference:
     ------
     ReferenceFileError
         Unknown spec (with a "did you mean") or a bad file.
+
+    See Also
+    --------
+    line_reference, circle_reference, load_reference : What the names map to.
     """
     spec = str(spec).strip()
     if spec == "line":
