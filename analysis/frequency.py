@@ -145,6 +145,11 @@ def frequency_response(sys: Any, omega: ArrayLike | None = None) -> FrequencyRes
     ------
     AnalysisError
         Bad frequencies or a MIMO system.
+
+    See Also
+    --------
+    evaluate : The complex values alone.
+    bode_figure : Plot them.
     """
     w = default_grid() if omega is None else np.asarray(omega, dtype=float).ravel()
     if w.size == 0 or np.any(w <= 0) or not np.all(np.isfinite(w)):
@@ -187,6 +192,10 @@ def bode_figure(
     -------
     matplotlib.figure.Figure
         The figure (not shown, not saved).
+
+    See Also
+    --------
+    nyquist_figure, sensitivity_figure, pole_map_figure : The other views.
     """
     fig, ax = _new((8.0, 6.0), 2, 1, sharex=True)
     for k, (label, sys) in enumerate(systems.items()):
@@ -249,6 +258,11 @@ def nyquist_figure(
     -------
     matplotlib.figure.Figure
         The figure (not shown, not saved).
+
+    See Also
+    --------
+    bode_figure : The same loop as magnitude and phase.
+    dmeda_ctrl.analysis.stability.stability_margins : The margins read off this plot.
     """
     fig, axes = _new((6.5, 6.0))
     ax = axes[0, 0]

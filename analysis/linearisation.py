@@ -452,6 +452,12 @@ def linearise_function(
     AnalysisError
         Unknown input names, wrong sizes or non-finite operating-point values, or a
         derivative output whose size differs from the state.
+
+    See Also
+    --------
+    linearise : The same as a named python-control ``StateSpace``.
+    finite_difference_jacobians : The independent numerical cross-check.
+    linearise_along : Along a trajectory.
     """
     function, layouts = model_function(function)
     inputs = (inputs,) if isinstance(inputs, str) else tuple(inputs)
@@ -629,6 +635,10 @@ def linearise_along(
     -------
     TimeVaryingLinearisation
         One ``(A_k, B_k)`` per sample time, with the times and the names.
+
+    See Also
+    --------
+    linearise_function : At one point.
     """
     times = np.asarray(t, dtype=float).ravel()
     if times.size == 0:
@@ -668,6 +678,10 @@ def finite_difference_jacobians(
     -------
     (A, B) : tuple of numpy.ndarray
         ``∂f/∂x`` (n×n) and ``∂f/∂u`` (n×m), accurate to about the square of the step.
+
+    See Also
+    --------
+    linearise_function : The exact Jacobians it checks.
     """
     inputs = (inputs,) if isinstance(inputs, str) else tuple(inputs)
     num = {k: np.array(v) for k, v in _numeric_point(function, point).items()}

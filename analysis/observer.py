@@ -126,6 +126,10 @@ def eso_statespace(beta1: float, beta2: float) -> Any:
     -------
     control.StateSpace
         Inputs (y, u), outputs (z1, z2): the observer as a linear system.
+
+    See Also
+    --------
+    disturbance_transfer, noise_transfer : Its transfer functions to the estimate.
     """
     import control
 
@@ -155,6 +159,11 @@ def disturbance_transfer(beta1: float, beta2: float) -> Any:
     -------
     control.TransferFunction
         Unit DC gain: a constant disturbance is estimated without error.
+
+    See Also
+    --------
+    noise_transfer : From the measurement instead.
+    analytic_disturbance_bandwidth : Its bandwidth in closed form.
     """
     import control
 
@@ -173,6 +182,10 @@ def noise_transfer(beta1: float, beta2: float) -> Any:
     -------
     control.TransferFunction
         Band-pass: how measurement noise on the velocity reaches the disturbance estimate.
+
+    See Also
+    --------
+    disturbance_transfer : From the disturbance instead.
     """
     import control
 
@@ -237,7 +250,8 @@ def analyse_observer(
     See Also
     --------
     dmeda_ctrl.models.eso.design_eso : An observer of any order.
-    sweep_gains : The same numbers over a grid of gains.
+    observer_sweep : The same numbers over a range of bandwidths.
+    recommend_bandwidth : The smallest bandwidth that meets the design rules.
 
     Examples
     --------
@@ -400,6 +414,11 @@ def observer_sweep(
     -------
     ObserverSweep
         One :class:`ObserverAnalysis` per ω_o, as columns (:meth:`ObserverSweep.column`).
+
+    See Also
+    --------
+    analyse_observer : One bandwidth.
+    recommend_bandwidth : The smallest admissible bandwidth.
     """
     arr = _check_values(bandwidths, "bandwidth")
 
@@ -600,6 +619,10 @@ def recommend_bandwidth(
     -------
     Recommendation
         The chosen ω_o and gains, the criteria checked and one reason per criterion.
+
+    See Also
+    --------
+    observer_sweep : The numbers over a range of bandwidths.
     """
     from .error_models import straight_line_kinematic_poles, tracking_error_model
     from .stability import stability

@@ -174,6 +174,10 @@ def sample_parameters(
     -------
     ndarray (runs, n_p)
         One row per run, columns in the loop's parameter order.
+
+    See Also
+    --------
+    robustness_study : Runs the samples.
     """
     if sampling not in SAMPLINGS:
         close = difflib.get_close_matches(str(sampling), SAMPLINGS, n=1)
@@ -463,6 +467,10 @@ def worst_case_search(
     -------
     WorstCase
         The worst parameter set found, its metric value and the optimiser's record.
+
+    See Also
+    --------
+    robustness_study : Sampling instead of optimising.
     """
     if metric not in METRIC_NAMES:
         close = difflib.get_close_matches(metric, METRIC_NAMES, n=1)

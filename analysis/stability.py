@@ -167,6 +167,10 @@ def lyapunov_check(A: Any, Q: np.ndarray | None = None) -> LyapunovResult:
     LyapunovResult
         P solving AᵀP + PA = −Q and whether it certifies stability (P positive definite,
         small residual).
+
+    See Also
+    --------
+    stability : Eigenvalue analysis, with this certificate.
     """
     A = state_matrix(A)
     n = A.shape[0]
@@ -435,6 +439,10 @@ def rhp_pole_count(poles: Any, scale: float | None = None, rtol: float = 1e-7) -
     -------
     int
         0 for a stable open loop (the Nyquist criterion's P).
+
+    See Also
+    --------
+    stability_margins : Uses it for the Nyquist criterion.
     """
     p = np.asarray(poles, dtype=complex).ravel()
     if p.size == 0:
