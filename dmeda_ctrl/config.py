@@ -382,6 +382,11 @@ def config_from_dict(data: Mapping[str, Any]) -> Config:
     Returns
     -------
     Config
+
+    See Also
+    --------
+    config_to_dict : The inverse.
+    load_config : From a TOML file.
     """
     if not isinstance(data, Mapping):
         raise ConfigError("configuration must be a table of sections")
@@ -406,6 +411,11 @@ def config_to_dict(config: Config) -> dict[str, dict[str, Any]]:
     Returns
     -------
     dict
+
+    See Also
+    --------
+    config_from_dict : The inverse.
+    config_to_toml : As TOML text.
     """
     out: dict[str, dict[str, Any]] = {}
     for name in _SECTIONS:
@@ -438,6 +448,11 @@ def config_to_toml(config: Config) -> str:
     -------
     str
         TOML text that :func:`load_config` reads back to an equal configuration.
+
+    See Also
+    --------
+    load_config : Reads it back.
+    config_to_dict : As a plain dict.
     """
     lines: list[str] = []
     for name, section in config_to_dict(config).items():

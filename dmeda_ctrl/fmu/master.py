@@ -115,6 +115,10 @@ def controller_function(loop: Any) -> ca.Function:
     casadi.Function
         The controller of the closed loop with the plant cut out: measurements in, torques
         out.
+
+    See Also
+    --------
+    controller_block : The Function as a block of a :class:`~dmeda_ctrl.fmu.system.System`.
     """
     if loop.n_states != loop.n_core:
         raise ModelError(
@@ -167,6 +171,11 @@ def controller_block(loop: Any, name: str = "ctrl", p: Any = None, x0: Any = Non
     NativeBlock
         A block named *name* whose inputs are the plant's measurements and whose outputs are
         the torques.
+
+    See Also
+    --------
+    controller_function : The Function inside the block.
+    cosimulate : Runs it against a plant FMU.
     """
     fun = controller_function(loop)
     n_plant = PLANT_STATES.size

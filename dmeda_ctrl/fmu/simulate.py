@@ -43,6 +43,10 @@ def input_table(t: Any, **signals: Any) -> np.ndarray:
     -------
     structured ndarray
         What ``fmpy.simulate_fmu(input=…)`` takes.
+
+    See Also
+    --------
+    simulate_with_fmpy : Takes the table as *input*.
     """
     t = np.asarray(t, dtype=float)
     dtype = [("time", float)] + [(name, float) for name in signals]
