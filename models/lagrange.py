@@ -473,6 +473,8 @@ class LagrangianSystem:
         value = self._numeric(matrix, point)
         sym = 0.5 * (value + value.T)
         eig = np.linalg.eigvalsh(sym) if sym.size else np.ones(1)
+        # relative to the largest eigenvalue: one at the rounding level of the others makes
+        # the matrix numerically singular (M⁻¹ would amplify rounding errors by 1e12)
         if not np.all(np.isfinite(eig)) or eig.min() <= 1e-12 * max(1.0, float(np.abs(eig).max())):
             raise ModelError(
                 f"kinetic: the {what} is singular or not positive definite at q = {point.tolist()} "

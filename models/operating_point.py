@@ -97,7 +97,7 @@ def _trim(loop: Any, xp: np.ndarray, u: np.ndarray, p: np.ndarray, d0: float) ->
             break
         step = float(J @ r) / den
         d -= step
-        if abs(step) <= 1e-15 * max(1.0, abs(d)):
+        if abs(step) <= 1e-15 * max(1.0, abs(d)):  # the step is at the rounding level of d
             break
     return base + e * d
 
