@@ -696,7 +696,7 @@ def finite_difference_jacobians(
         base = num[name]
         cols = []
         for i in range(base.size):
-            h = step * max(1.0, abs(base[i]))
+            h = step * max(1.0, abs(base[i]))  # relative step (absolute near 0): x ± h keeps its digits
             plus, minus = dict(num), dict(num)
             plus[name] = base.copy()
             minus[name] = base.copy()

@@ -156,6 +156,7 @@ def _expm2_apply(A: np.ndarray, tau: np.ndarray, x: np.ndarray) -> np.ndarray:
     q = np.sqrt(complex(s * s - np.linalg.det(A)))
     ep, em = np.exp((s + q) * tau), np.exp((s - q) * tau)
     f1 = 0.5 * (ep + em)
+    # near a repeated pole (ep − em)/q cancels to noise, so its limit τ e^{sτ} is used instead
     f2 = 0.5 * (ep - em) / q if abs(q) > 1e-9 * max(1.0, abs(s)) else tau * np.exp(s * tau)
     Ax = (A - s * np.eye(2)) @ x
     return np.real(f1[:, None] * x[None, :] + f2[:, None] * Ax[None, :])
