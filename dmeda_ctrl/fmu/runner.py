@@ -142,6 +142,7 @@ def _finish_step(
 ) -> int:
     """An FMU stopped exactly at t_{k+1}: advance the other blocks, record t_{k+1} if all agree."""
     t, h = plan.t0 + k * plan.h, plan.h
+    # "exactly": equal to t_{k+1} up to the rounding of t0 + k·h and of the FMU's own clock
     if abs(stop.t - (t + h)) > 1e-9 * max(1.0, abs(t + h)):
         return k
     try:
