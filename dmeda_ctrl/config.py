@@ -134,6 +134,9 @@ class RobotParameters:
         Returns
         -------
         list of float
+            The plant's ``p`` (twelve numbers): mass, inertia, wheel radius, track width,
+            the friction and disturbance triples, the friction smoothing and the
+            centre-of-mass offset.
         """
         return [
             self.mass,
@@ -152,6 +155,7 @@ class RobotParameters:
         Returns
         -------
         Layout
+            The names, units and (these) defaults of the plant's parameter vector.
         """
         return ROBOT_PARAMETER_LAYOUT.with_defaults(self.as_vector())
 
@@ -382,6 +386,8 @@ def config_from_dict(data: Mapping[str, Any]) -> Config:
     Returns
     -------
     Config
+        The sections of *data* over the defaults (a missing section or key keeps its
+        default).
 
     See Also
     --------
@@ -411,6 +417,8 @@ def config_to_dict(config: Config) -> dict[str, dict[str, Any]]:
     Returns
     -------
     dict
+        ``{"robot": {...}, "kinematic": {...}, "dynamic": {...}, "eso": {...}}``, every
+        field given.
 
     See Also
     --------

@@ -179,6 +179,7 @@ class Layout:
         Returns
         -------
         Layout
+            A new layout; the signals are shared.
         """
         return Layout(name, self.signals, self.groups, title or (self.title if name == self.name else ""))
 
@@ -193,6 +194,7 @@ class Layout:
         Returns
         -------
         Layout
+            A new layout; only the signals' defaults change.
         """
         vec = self.vector(values) if isinstance(values, Mapping) else self._full(values, "defaults")
         signals = tuple(replace(s, default=float(v)) for s, v in zip(self.signals, vec))
@@ -245,6 +247,7 @@ class Layout:
         Returns
         -------
         int
+            The position of *name* in the vector.
         """
         try:
             return self._index[name]  # type: ignore[attr-defined, no-any-return]
@@ -262,6 +265,7 @@ class Layout:
         Returns
         -------
         slice
+            The positions of the group's (or the signal's) entries, for ``vec[slice]``.
         """
         if name in self.groups:
             a, b = self.groups[name]
@@ -282,6 +286,7 @@ class Layout:
         Returns
         -------
         Layout
+            Its signals in vector order.
         """
         if name not in self.groups:
             raise self._unknown(name, groups=True)
@@ -299,6 +304,7 @@ class Layout:
         Returns
         -------
         Signal
+            Name, unit, description, default and bounds of the entry.
         """
         return self.signals[self.index(name)]
 
@@ -316,6 +322,8 @@ class Layout:
         Returns
         -------
         casadi.SX or casadi.MX
+            A column vector of :attr:`size` entries, named *name* (default: the layout's
+            name).
         """
         if kind is None:
             import casadi  # deferred: the only use of CasADi in the core, see SymT above
@@ -334,6 +342,7 @@ class Layout:
         Returns
         -------
         dict
+            Signal name -> its entry of *vec* (scalar or expression).
         """
         self._check_size(vec)
         return {n: vec[i] for i, n in enumerate(self.names)}
@@ -351,6 +360,7 @@ class Layout:
         Returns
         -------
         casadi expression or ndarray
+            The same type as *vec*.
         """
         self._check_size(vec)
         return vec[self.slice(name)]
@@ -371,6 +381,7 @@ class Layout:
         Returns
         -------
         Layout
+            A new layout; only the messages change.
         """
         return Layout(self.name, self.signals, self.groups, title)
 
@@ -405,6 +416,7 @@ class Layout:
         Returns
         -------
         ndarray
+            A new array of the layout's size.
         """
         out = self.defaults if base is None else self._full(base, "base").copy()
         for name, value in {**dict(values or {}), **named}.items():
@@ -423,6 +435,7 @@ class Layout:
         Returns
         -------
         dict
+            Signal name -> float, in vector order.
         """
         arr = np.asarray(vec, dtype=float).ravel()
         if arr.size != self.size:
@@ -440,6 +453,7 @@ class Layout:
         Returns
         -------
         list of str
+            One label per entry, in vector order.
         """
         return [f"{s.name} [{s.unit}]" if unit and s.unit else s.name for s in self.signals]
 
@@ -457,5 +471,6 @@ def layout(name: str, entries: Iterable[Signal | str | Sequence[Any]]) -> Layout
     Returns
     -------
     Layout
+        The named entries of a vector, with their groups.
     """
     return Layout(name, tuple(_as_signal(e) for e in entries))

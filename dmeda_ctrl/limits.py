@@ -84,6 +84,7 @@ def limit_value(name: str) -> int:
     Returns
     -------
     int
+        The limit in force for this process.
     """
     lim = LIMITS[name]
     env = os.environ.get(lim.variable)

@@ -47,6 +47,7 @@ def field_names(cls: type) -> list[str]:
     Returns
     -------
     list of str
+        In declaration order.
     """
     return [f.name for f in dataclasses.fields(cls) if f.init]
 
@@ -149,6 +150,7 @@ def require_finite(name: str, value: Any, error: type[Exception] = ConfigError) 
     Returns
     -------
     float
+        *value* as a float.
     """
     return _as_float(name, value, error)
 
@@ -168,6 +170,7 @@ def require_positive(name: str, value: Any, error: type[Exception] = ConfigError
     Returns
     -------
     float
+        *value* as a float.
     """
     out = _as_float(name, value, error)
     if out <= 0.0:
@@ -190,6 +193,7 @@ def require_nonnegative(name: str, value: Any, error: type[Exception] = ConfigEr
     Returns
     -------
     float
+        *value* as a float.
     """
     out = _as_float(name, value, error)
     if out < 0.0:
@@ -224,6 +228,7 @@ def require_in_range(
     Returns
     -------
     float
+        *value* as a float.
     """
     out = _as_float(name, value, error)
     too_low = out <= low if low_open else out < low
@@ -260,6 +265,7 @@ def require_int(
     Returns
     -------
     int
+        *value* as an int.
     """
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise error(f"{name} must be an integer, got {value!r}")
@@ -286,6 +292,7 @@ def require_bool(name: str, value: Any, error: type[Exception] = ConfigError) ->
     Returns
     -------
     bool
+        *value* as a Python bool.
     """
     if not isinstance(value, (bool, np.bool_)):
         raise error(f"{name} must be true or false, got {value!r}")
@@ -311,6 +318,7 @@ def require_choice(
     Returns
     -------
     str
+        *value* itself.
     """
     valid = [str(c) for c in choices]
     if isinstance(value, str) and value in valid:
@@ -341,6 +349,7 @@ def as_float_tuple(
     Returns
     -------
     tuple of float
+        *length* floats.
     """
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         value = (value,) * length

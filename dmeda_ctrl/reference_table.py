@@ -84,6 +84,7 @@ def suggest(key: str, valid: Sequence[str]) -> str:
     Returns
     -------
     str
+        The text to append to an error message.
     """
     close = difflib.get_close_matches(key, list(valid), n=1)
     return f"; did you mean {close[0]!r}?" if close else ""

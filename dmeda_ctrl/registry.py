@@ -231,6 +231,7 @@ class Registry(Generic[T]):
         Returns
         -------
         tuple of str
+            The names :meth:`get` accepts, aliases aside.
         """
         return tuple(self._entries)
 
@@ -240,6 +241,7 @@ class Registry(Generic[T]):
         Returns
         -------
         dict
+            Every alias with the name it stands for.
         """
         return dict(self._aliases)
 
@@ -254,6 +256,7 @@ class Registry(Generic[T]):
         Returns
         -------
         str
+            The ``help=`` text of :meth:`register` (empty when none was given).
         """
         return self._help[self.canonical(name)]
 
@@ -263,6 +266,7 @@ class Registry(Generic[T]):
         Returns
         -------
         list of tuple
+            In registration order; a lazy entry is imported here.
         """
         return [(name, self.get(name)) for name in self._entries]
 

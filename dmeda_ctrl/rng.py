@@ -24,6 +24,7 @@ def make_rng(seed: int | np.random.Generator | None) -> np.random.Generator:
     Returns
     -------
     numpy.random.Generator
+        The same integer seed gives the same numbers.
 
     Raises
     ------

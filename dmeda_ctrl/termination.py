@@ -132,6 +132,7 @@ class Termination:
         Returns
         -------
         bool
+            True once any criterion is met.
         """
         return self.reason(iterations, evaluations, stagnant, elapsed, best) is not None
 
@@ -149,6 +150,7 @@ def termination(max_evaluations: int | None = None, **kwargs: Any) -> Terminatio
     Returns
     -------
     Termination
+        The stopping rule, validated.
     """
     return from_mapping(Termination, kwargs, where="termination", max_evaluations=max_evaluations)
 

@@ -47,5 +47,6 @@ def process_pool(workers: int, poll: float = PARENT_POLL_S) -> ProcessPoolExecut
     Returns
     -------
     concurrent.futures.ProcessPoolExecutor
+        The pool; its workers also end when this process dies.
     """
     return ProcessPoolExecutor(max_workers=workers, initializer=_start_watchdog, initargs=(os.getpid(), poll))
