@@ -63,6 +63,7 @@ def reflect_into_bounds(X: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> 
     Returns
     -------
     ndarray
+        The same shape as *X*, every row inside the box.
     """
     X = np.where(lower > X, 2.0 * lower - X, X)
     X = np.where(upper < X, 2.0 * upper - X, X)
@@ -122,6 +123,7 @@ class OptimizeResult:
         Returns
         -------
         dict
+            Every field; ``history`` rows as ``{"iteration", "evaluations", "best"}``.
         """
         return {
             "algorithm": self.algorithm,
@@ -184,6 +186,7 @@ class Run:
         Returns
         -------
         int
+            The number of points to evaluate next, never past the budget.
         """
         rem = self.remaining
         return int(max(1, min(n, rem))) if math.isfinite(rem) else int(n)
@@ -238,6 +241,7 @@ class Run:
         Returns
         -------
         bool
+            Whether the algorithm must stop now.
         """
         reason = self.termination.reason(
             self.iterations, self.evaluations, self._stagnant, time.perf_counter() - self._start, self.best_f
@@ -276,6 +280,8 @@ class Run:
         Returns
         -------
         OptimizeResult
+            The best point and value, the evaluations, iterations, history and the stop
+            reason.
         """
         if not math.isfinite(self.best_f) and self.evaluations == 0:
             raise PlanningError(f"{algorithm} finished without evaluating a point")
@@ -372,6 +378,8 @@ class Optimizer:
         Returns
         -------
         OptimizeResult
+            The best point and value, the evaluations and iterations spent and the stop
+            reason.
         """
         if isinstance(termination, (int, np.integer)) and not isinstance(termination, bool):
             termination = Termination(max_evaluations=int(termination))
@@ -453,6 +461,7 @@ def optimizer(name: str, options: Mapping[str, Any] | None = None, **kwargs: Any
     Returns
     -------
     Optimizer
+        Ready to :meth:`Optimizer.minimize` a problem.
     """
     return OPTIMIZERS[name](options, **kwargs)
 

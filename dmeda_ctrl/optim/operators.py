@@ -31,6 +31,7 @@ def tournament(f: np.ndarray, n: int, rng: np.random.Generator, size: int = 2) -
     Returns
     -------
     ndarray of int
+        *n* indices into ``f``; the smallest value of each tournament wins.
     """
     cand = rng.integers(0, f.size, size=(n, size))
     return cand[np.arange(n), np.argmin(f[cand], axis=1)]

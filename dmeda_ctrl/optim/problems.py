@@ -260,6 +260,7 @@ class Problem:
         Returns
         -------
         ndarray
+            One value per row (noise included for a noisy problem).
         """
         X = np.atleast_2d(np.asarray(X, dtype=float))
         f = np.asarray(self.objective(X, rng), dtype=float).reshape(-1)
@@ -280,6 +281,7 @@ class Problem:
         Returns
         -------
         float
+            The value without the problem's noise.
         """
         X = np.asarray(x, dtype=float).reshape(1, -1)
         if self.noiseless is not None:
@@ -299,6 +301,7 @@ class Problem:
         Returns
         -------
         ndarray
+            The same shape as *X*, every row inside the box.
         """
         return np.clip(X, self.lower, self.upper)
 
@@ -345,6 +348,7 @@ def problem(name: str, dim: int) -> Problem:
     Returns
     -------
     Problem
+        The objective with its box, optimum (when known) and noise.
 
     Raises
     ------
@@ -403,6 +407,7 @@ def custom_problem(
     Returns
     -------
     Problem
+        What :meth:`Optimizer.minimize` takes.
     """
     lower = np.atleast_1d(np.asarray(lower, dtype=float))
     upper = np.atleast_1d(np.asarray(upper, dtype=float))

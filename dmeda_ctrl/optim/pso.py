@@ -75,6 +75,7 @@ class PSOOptions:
         Returns
         -------
         (float, float, float)
+            Inertia weight w, cognitive c1 and social c2 at that point of the run.
         """
         if self.variant == "constriction":
             chi = 0.7298
@@ -144,6 +145,7 @@ def progress_of(run: Run) -> float:
     Returns
     -------
     float
+        0 at the start, 1 when the budget is spent.
     """
     t = run.termination
     if t.max_evaluations is not None:
@@ -166,6 +168,8 @@ def init_swarm(run: Run, n: int, v_max: float) -> SwarmState:
     Returns
     -------
     SwarmState
+        Positions, velocities and personal bests (the first evaluation), from which the
+        global best is read.
     """
     p = run.problem
     X = run.uniform(run.batch(n))
