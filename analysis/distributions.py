@@ -227,7 +227,9 @@ class Distribution:
         Returns
         -------
         ndarray
+            Samples of the distribution, one per entry of *u*.
         """
+        # kept off 0 and 1, where the quantile functions are -inf / +inf
         u = np.clip(np.asarray(u, dtype=float), U_MARGIN, 1.0 - U_MARGIN)
         if self.kind == "normal":
             from scipy.special import ndtri
@@ -256,6 +258,7 @@ class Distribution:
         Returns
         -------
         tuple of float
+            ``(low, high)``.
         """
         if self.kind in ("normal", "truncnormal"):
             return max(self.a - 3 * self.b, self.low), min(self.a + 3 * self.b, self.high)

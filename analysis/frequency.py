@@ -53,6 +53,7 @@ def default_grid(lo: float = 1e-2, hi: float = 1e4, n: int = 1000) -> np.ndarray
     Returns
     -------
     ndarray (n,)
+        The frequencies [rad/s], ascending.
     """
     if not (0 < lo < hi) or n < 2:
         raise AnalysisError(f"invalid frequency grid lo={lo}, hi={hi}, n={n}")
@@ -113,6 +114,7 @@ def evaluate(sys: Any, omega: np.ndarray) -> np.ndarray:
     Returns
     -------
     ndarray of complex
+        ``G(jω)``, one value per frequency.
     """
     w = np.asarray(omega, dtype=float).ravel()
     if hasattr(sys, "A") and hasattr(sys, "B"):
@@ -138,11 +140,17 @@ def frequency_response(sys: Any, omega: ArrayLike | None = None) -> FrequencyRes
     Returns
     -------
     FrequencyResponse
+        The grid and the complex values ``G(jω)`` (magnitude and unwrapped phase [deg] as properties).
 
     Raises
     ------
     AnalysisError
         Bad frequencies or a MIMO system.
+
+    See Also
+    --------
+    evaluate : The complex values alone.
+    bode_figure : Plot them.
     """
     w = default_grid() if omega is None else np.asarray(omega, dtype=float).ravel()
     if w.size == 0 or np.any(w <= 0) or not np.all(np.isfinite(w)):
@@ -184,6 +192,11 @@ def bode_figure(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (not shown, not saved).
+
+    See Also
+    --------
+    nyquist_figure, sensitivity_figure, pole_map_figure : The other views.
     """
     fig, ax = _new((8.0, 6.0), 2, 1, sharex=True)
     for k, (label, sys) in enumerate(systems.items()):
@@ -245,6 +258,12 @@ def nyquist_figure(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (not shown, not saved).
+
+    See Also
+    --------
+    bode_figure : The same loop as magnitude and phase.
+    dmeda_ctrl.analysis.stability.stability_margins : The margins read off this plot.
     """
     fig, axes = _new((6.5, 6.0))
     ax = axes[0, 0]
@@ -292,6 +311,7 @@ def pole_map_figure(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (not shown, not saved).
     """
     fig, axes = _new((8.0, 4.8))
     ax = axes[0, 0]
@@ -334,6 +354,7 @@ def sensitivity_figure(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (not shown, not saved).
     """
     fig, axes = _new((8.0, 4.8))
     ax = axes[0, 0]
@@ -387,6 +408,7 @@ def sweep_figure(
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (not shown, not saved).
     """
     n = len(curves)
     cols = 2 if n > 1 else 1
@@ -436,6 +458,7 @@ def figure_png(fig: Figure, dpi: int = 110) -> bytes:
     Returns
     -------
     bytes
+        The encoded image.
     """
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
@@ -456,6 +479,7 @@ def figure_base64(fig: Figure, dpi: int = 110) -> str:
     Returns
     -------
     str
+        The image as a ``data:`` URI for an ``<img src=…>``.
     """
     return "data:image/png;base64," + base64.b64encode(figure_png(fig, dpi)).decode("ascii")
 
@@ -471,6 +495,7 @@ def figure_svg(fig: Figure) -> bytes:
     Returns
     -------
     bytes
+        The encoded image.
     """
     FigureCanvasSVG(fig)
     buf = io.BytesIO()

@@ -75,6 +75,23 @@ class LinearisationResult:
     residual : numpy.ndarray
         ``f`` evaluated at the point (zero at an equilibrium; along a trajectory it is the
         nominal motion).
+
+    See Also
+    --------
+    linearise_function : Builds it.
+    linearise : The same as a python-control ``StateSpace``.
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.analysis.linearisation import linearise_function
+    >>> from dmeda_ctrl.models.plant import plant_model
+    >>> plant = plant_model()
+    >>> point = {"x": [0, 0, 0, 0.5, 0], "u": [0, 0], "p": plant.p0, "w": [0] * 5}
+    >>> lin = linearise_function(plant, point, states="x", inputs=("u",))
+    >>> lin.A.shape, lin.input_names
+    ((5, 5), ('tau_r', 'tau_l'))
+    >>> lin.to_statespace().nstates
+    5
     """
 
     A: np.ndarray
@@ -134,6 +151,7 @@ class LinearisationResult:
         Returns
         -------
         LinearisationResult
+            The same point with fewer columns of B/D and rows of C/D.
         """
         iin = _indices(self.input_names, inputs, "input")
         iout = _indices(self.output_names, outputs, "output")
@@ -156,6 +174,7 @@ class LinearisationResult:
         Returns
         -------
         dict
+            The matrices as lists, the names and the operating point (JSON-ready).
         """
         return {
             "function": self.function_name,
@@ -213,6 +232,7 @@ class TimeVaryingLinearisation:
         Returns
         -------
         float
+            0 for a time-invariant linearisation; compare with the size of A and B.
         """
         dA = np.abs(self.A - self.A[0]).max(initial=0.0)
         dB = np.abs(self.B - self.B[0]).max(initial=0.0)
@@ -229,6 +249,7 @@ class TimeVaryingLinearisation:
         Returns
         -------
         bool
+            When True, one LTI model describes the whole trajectory.
         """
         scale = max(1.0, float(np.abs(self.A[0]).max(initial=0.0)), float(np.abs(self.B[0]).max(initial=0.0)))
         return self.max_variation() <= tol * scale
@@ -424,12 +445,19 @@ def linearise_function(
     Returns
     -------
     LinearisationResult
+        The Jacobians (A, B, and C, D of the outputs) at *point* with the signal names.
 
     Raises
     ------
     AnalysisError
         Unknown input names, wrong sizes or non-finite operating-point values, or a
         derivative output whose size differs from the state.
+
+    See Also
+    --------
+    linearise : The same as a named python-control ``StateSpace``.
+    finite_difference_jacobians : The independent numerical cross-check.
+    linearise_along : Along a trajectory.
     """
     function, layouts = model_function(function)
     inputs = (inputs,) if isinstance(inputs, str) else tuple(inputs)
@@ -522,6 +550,35 @@ def linearise(
     AnalysisError
         A Function without inputs ``x``, ``u``, ``p``, a point of the wrong size, unknown
         output names, or a point that is not an equilibrium.
+
+    See Also
+    --------
+    linearise_function : The Jacobians of any Function, with their operating point.
+    finite_difference_jacobians : The independent numerical cross-check.
+    dmeda_ctrl.analysis.stability.stability : Eigenvalues of the result.
+    dmeda_ctrl.analysis.stability.stability_margins : Margins of a loop transfer function.
+
+    Examples
+    --------
+    A damped mass-spring (m = 2 kg, k = 8 N/m, c = 1 N·s/m) at rest:
+
+    >>> import casadi as ca
+    >>> import dmeda_ctrl as dc
+    >>> x, v, F = ca.SX.sym("x"), ca.SX.sym("v"), ca.SX.sym("F")
+    >>> model = dc.LagrangianSystem(x, v, kinetic=v**2, potential=4.0 * x**2,
+    ...                             dissipation=0.5 * v**2, inputs=F).derive()
+    >>> sys = dc.linearise(model)
+    >>> sys.A.tolist(), sys.B.ravel().tolist()
+    ([[0.0, 1.0], [-4.0, -0.5]], [0.0, 0.5])
+    >>> sys.state_labels, sys.input_labels
+    (['x', 'v'], ['F'])
+
+    Away from an equilibrium the drift would be dropped silently, so it is refused:
+
+    >>> dc.linearise(model, x0=[1.0, 0.0])
+    Traceback (most recent call last):
+    ...
+    dmeda_ctrl.errors.AnalysisError: ...not an equilibrium...
     """
     fn, layouts = model_function(ode)
     names = _io_names(fn, "in")
@@ -577,6 +634,11 @@ def linearise_along(
     Returns
     -------
     TimeVaryingLinearisation
+        One ``(A_k, B_k)`` per sample time, with the times and the names.
+
+    See Also
+    --------
+    linearise_function : At one point.
     """
     times = np.asarray(t, dtype=float).ravel()
     if times.size == 0:
@@ -615,6 +677,11 @@ def finite_difference_jacobians(
     Returns
     -------
     (A, B) : tuple of numpy.ndarray
+        ``∂f/∂x`` (n×n) and ``∂f/∂u`` (n×m), accurate to about the square of the step.
+
+    See Also
+    --------
+    linearise_function : The exact Jacobians it checks.
     """
     inputs = (inputs,) if isinstance(inputs, str) else tuple(inputs)
     num = {k: np.array(v) for k, v in _numeric_point(function, point).items()}
@@ -629,7 +696,7 @@ def finite_difference_jacobians(
         base = num[name]
         cols = []
         for i in range(base.size):
-            h = step * max(1.0, abs(base[i]))
+            h = step * max(1.0, abs(base[i]))  # relative step (absolute near 0): x ± h keeps its digits
             plus, minus = dict(num), dict(num)
             plus[name] = base.copy()
             minus[name] = base.copy()

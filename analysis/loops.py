@@ -67,6 +67,7 @@ def analytic_velocity_loop(kf: float, beta1: float, beta2: float) -> Any:
     Returns
     -------
     control.TransferFunction
+        The independent cross-check of the numerically cut loop.
     """
     import control
 
@@ -214,6 +215,7 @@ class ChannelLoop:
         Returns
         -------
         dict
+            The margins, peaks and bandwidths (JSON-ready).
         """
         gm = self.gain_margin
         return {
@@ -280,6 +282,7 @@ class LoopAnalysis:
         Returns
         -------
         ChannelLoop
+            The channel's loop transfer function and its margins.
         """
         for c in self.channels:
             if c.channel == name:
@@ -292,6 +295,7 @@ class LoopAnalysis:
         Returns
         -------
         dict
+            Every channel's numbers, the closed-loop poles and verdict, and the settings.
         """
         return {
             "stable": self.stable,
@@ -337,6 +341,7 @@ def rhp_pole_count(A: Any, axis_tol: float = 1e-6) -> int:
     Returns
     -------
     int
+        The unstable open-loop poles (the Nyquist criterion's P).
     """
     A = np.atleast_2d(np.asarray(A, dtype=float))
     n = A.shape[0]
@@ -457,6 +462,23 @@ def loop_analysis(
     Returns
     -------
     LoopAnalysis
+        One :class:`ChannelLoop` per cut channel (loop transfer function, margins,
+        sensitivity peaks and bandwidths), the closed loop and whether it is stable.
+
+    See Also
+    --------
+    dmeda_ctrl.analysis.stability.stability_margins : The margins of one loop.
+    dmeda_ctrl.analysis.observer.analyse_observer : The observer alone.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> analysis = dc.loop_analysis(v_ref=0.5)         # the paper's robot and gains
+    >>> [loop.channel for loop in analysis.channels], analysis.stable
+    (['v', 'omega'], True)
+    >>> v = analysis.channel("v")
+    >>> print(f"PM {v.phase_margin_deg:.0f} deg, Ms {v.Ms:.2f}")
+    PM 80 deg, Ms 1.00
     """
     if coordinates not in _CHANNELS:
         raise AnalysisError(f"coordinates must be one of {sorted(_CHANNELS)}, got {coordinates!r}")

@@ -92,6 +92,7 @@ def eso_gains(
     Returns
     -------
     ESOGains
+        The gains, validated (positive and finite).
 
     Raises
     ------
@@ -124,6 +125,11 @@ def eso_statespace(beta1: float, beta2: float) -> Any:
     Returns
     -------
     control.StateSpace
+        Inputs (y, u), outputs (z1, z2): the observer as a linear system.
+
+    See Also
+    --------
+    disturbance_transfer, noise_transfer : Its transfer functions to the estimate.
     """
     import control
 
@@ -152,6 +158,12 @@ def disturbance_transfer(beta1: float, beta2: float) -> Any:
     Returns
     -------
     control.TransferFunction
+        Unit DC gain: a constant disturbance is estimated without error.
+
+    See Also
+    --------
+    noise_transfer : From the measurement instead.
+    analytic_disturbance_bandwidth : Its bandwidth in closed form.
     """
     import control
 
@@ -169,6 +181,11 @@ def noise_transfer(beta1: float, beta2: float) -> Any:
     Returns
     -------
     control.TransferFunction
+        Band-pass: how measurement noise on the velocity reaches the disturbance estimate.
+
+    See Also
+    --------
+    disturbance_transfer : From the disturbance instead.
     """
     import control
 
@@ -195,6 +212,7 @@ def analytic_disturbance_bandwidth(beta1: float, beta2: float, dbdrop: float | N
     Returns
     -------
     float
+        The frequency [rad/s] where the gain has dropped to 1/√2.
     """
     wn = math.sqrt(beta2)
     zeta = beta1 / (2.0 * wn)
@@ -228,6 +246,26 @@ def analyse_observer(
         (``design.to_gains()``): it is analysed in closed form as those gains, which
         ``gains`` holds (and ``design`` the design).  Any other design goes through
         :func:`~.observer_order.analyse_design` (``gains`` is None).
+
+    See Also
+    --------
+    dmeda_ctrl.models.eso.design_eso : An observer of any order.
+    observer_sweep : The same numbers over a range of bandwidths.
+    recommend_bandwidth : The smallest bandwidth that meets the design rules.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> result = dc.analyse_observer(dc.ESOGains(beta1=80.0, beta2=1600.0))
+    >>> result.poles.real.tolist(), result.damping            # s² + β1 s + β2 = (s + 40)²
+    ([-40.0, -40.0], 1.0)
+    >>> print(f"2 % settling {result.settling_time_2pct_s:.3f} s")
+    2 % settling 0.147 s
+
+    Sampled with forward Euler at T = 1 ms the fast pole maps to ``1 - 40 T``:
+
+    >>> round(dc.analyse_observer(dc.ESOGains(), sample_time=0.001).discrete_pole_radius, 6)
+    0.96
     """
     if isinstance(gains, ESODesign):
         if gains.order == 2 and gains.alpha[0] == 1.0:
@@ -311,6 +349,7 @@ class ObserverSweep:
         Returns
         -------
         ndarray
+            One value per swept bandwidth, in sweep order.
         """
         return np.array([a.to_dict()[key] for a in self.analyses], dtype=float)
 
@@ -320,6 +359,7 @@ class ObserverSweep:
         Returns
         -------
         dict
+            Metric name -> list over the sweep (JSON-ready).
         """
         keys = (
             "beta1",
@@ -373,6 +413,12 @@ def observer_sweep(
     Returns
     -------
     ObserverSweep
+        One :class:`ObserverAnalysis` per ω_o, as columns (:meth:`ObserverSweep.column`).
+
+    See Also
+    --------
+    analyse_observer : One bandwidth.
+    recommend_bandwidth : The smallest admissible bandwidth.
     """
     arr = _check_values(bandwidths, "bandwidth")
 
@@ -438,6 +484,7 @@ def parse_sweep_range(text: str) -> np.ndarray:
     Returns
     -------
     ndarray
+        The N bandwidths [rad/s], geometrically spaced.
 
     Raises
     ------
@@ -498,6 +545,7 @@ class Recommendation:
         Returns
         -------
         dict
+            The recommended ω_o and gains, the criteria and the reasons (JSON-ready).
         """
         return {
             "bandwidth_rad_s": self.bandwidth,
@@ -525,6 +573,7 @@ def control_noise_peak(kf: float, beta1: float, beta2: float) -> float:
     Returns
     -------
     float
+        The peak gain from measured-velocity noise to the control signal (a pure number).
     """
     import control
 
@@ -569,6 +618,11 @@ def recommend_bandwidth(
     Returns
     -------
     Recommendation
+        The chosen ω_o and gains, the criteria checked and one reason per criterion.
+
+    See Also
+    --------
+    observer_sweep : The numbers over a range of bandwidths.
     """
     from .error_models import straight_line_kinematic_poles, tracking_error_model
     from .stability import stability

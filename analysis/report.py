@@ -51,6 +51,7 @@ def eso_choice(choice: str | ESOGains, config: Config | None = None) -> ESOGains
     Returns
     -------
     ESOGains
+        The gains the report analyses.
 
     Raises
     ------
@@ -321,6 +322,25 @@ def write_report(
     ------
     OutputPathError
         *out_dir* may not be written (checked before any work).
+
+    See Also
+    --------
+    dmeda_ctrl.analysis.loops.loop_analysis : The loop margins the report shows.
+    dmeda_ctrl.analysis.observer.analyse_observer : The observer analysis the report shows.
+
+    Examples
+    --------
+    The quick report without the time-domain simulations (a few seconds):
+
+    >>> import tempfile, pathlib
+    >>> import dmeda_ctrl as dc
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     report = dc.write_report(pathlib.Path(folder) / "report", quick=True, simulate_square=False)
+    ...     written = sorted(path.name for path in report.files)
+    >>> written
+    ['report.html', 'summary.json']
+    >>> report.summary["stable"]
+    True
     """
     config = config or default_config()
 

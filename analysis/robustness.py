@@ -184,6 +184,7 @@ class LoopSpec:
         Returns
         -------
         ClosedLoop
+            The loop of this recipe (the same object for an equal spec in one process).
         """
         with _LOOPS_LOCK:
             loop = _LOOPS.get(self)
@@ -222,11 +223,16 @@ def sample_parameters(
     Returns
     -------
     ndarray (runs, n_p)
+        One row per run, columns in the loop's parameter order.
 
     Raises
     ------
     ConfigError
         Unknown names or sampling, or ``"sobol"`` with *runs* not a power of 2.
+
+    See Also
+    --------
+    robustness_study : Runs the samples.
     """
     if sampling not in SAMPLINGS:
         close = difflib.get_close_matches(str(sampling), SAMPLINGS, n=1)
@@ -290,6 +296,8 @@ class WorstCase:
         Returns
         -------
         dict
+            The metric, its worst value and the parameters where it occurs, whether that run
+            diverged, the simulations used and the optimiser (JSON-ready).
         """
         return dict(self.__dict__)
 
@@ -438,6 +446,29 @@ def robustness_study(
     Returns
     -------
     RobustnessResult
+        Every run's parameters, metrics and divergence (``batch``), the distributions and
+        design it was drawn with, and the run's metadata; :meth:`RobustnessResult.summary`
+        condenses it.
+
+    See Also
+    --------
+    dmeda_ctrl.models.batch.simulate_batch : The runs, for given parameter sets.
+    worst_case_search : The worst parameter set, found by an optimiser.
+
+    Examples
+    --------
+    Four runs with the mass drawn uniformly in [9, 11] kg (a Latin hypercube):
+
+    >>> import dmeda_ctrl as dc
+    >>> from dmeda_ctrl.analysis.robustness import LoopSpec
+    >>> study = dc.robustness_study(LoopSpec(reference="line"), ["mass=uniform(9,11)"], runs=4,
+    ...                             duration=0.2, dt=0.002, seed=1)
+    >>> summary = study.summary()
+    >>> summary["runs"], summary["diverged"], summary["distributions"]
+    (4, 0, {'mass': 'uniform(9, 11)'})
+    >>> masses = study.batch.parameters[:, study.batch.parameter_names.index("mass")]
+    >>> bool(((9 <= masses) & (masses <= 11)).all())
+    True
     """
     loop = spec.build()
     dists = _check_names(
@@ -509,6 +540,11 @@ def worst_case_search(
     Returns
     -------
     WorstCase
+        The worst parameter set found, its metric value and the optimiser's record.
+
+    See Also
+    --------
+    robustness_study : Sampling instead of optimising.
     """
     if metric not in METRIC_NAMES:
         close = difflib.get_close_matches(metric, METRIC_NAMES, n=1)

@@ -68,6 +68,7 @@ def finite_gain_margin(gm: float) -> float:
     Returns
     -------
     float
+        The gain margin factor (``inf``: no phase crossover that limits the gain).
     """
     gm = float(gm)
     return math.inf if gm > GAIN_MARGIN_INFINITE else gm
@@ -84,6 +85,7 @@ def gain_margin_json(gm: float) -> float | None:
     Returns
     -------
     float or None
+        The gain margin as JSON can write it.
     """
     gm = finite_gain_margin(gm)
     return None if math.isinf(gm) else gm
@@ -141,6 +143,7 @@ class LyapunovResult:
         Returns
         -------
         dict
+            Whether the certificate holds, the smallest eigenvalue of P and the residual.
         """
         return {
             "min_eigenvalue_P": self.min_eigenvalue,
@@ -162,6 +165,12 @@ def lyapunov_check(A: Any, Q: np.ndarray | None = None) -> LyapunovResult:
     Returns
     -------
     LyapunovResult
+        P solving AᵀP + PA = −Q and whether it certifies stability (P positive definite,
+        small residual).
+
+    See Also
+    --------
+    stability : Eigenvalue analysis, with this certificate.
     """
     A = state_matrix(A)
     n = A.shape[0]
@@ -205,6 +214,20 @@ class StabilityResult:
         Lyapunov certificate (when requested).
     state_names : tuple of str
         Names of the states (for reporting).
+
+    See Also
+    --------
+    stability : Builds it.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> result = dc.stability([[0.0, 1.0], [-4.0, -0.5]])
+    >>> mode = result.modes()[0]
+    >>> round(mode["damping"], 3), round(mode["time_constant_s"], 3)     # 1 / |Re λ| = 4 s
+    (0.125, 4.0)
+    >>> result.lyapunov.certified
+    True
     """
 
     eigenvalues: np.ndarray
@@ -229,6 +252,7 @@ class StabilityResult:
         Returns
         -------
         list of dict
+            Eigenvalue, natural frequency, damping ratio and time constant of each mode.
         """
         return [
             {
@@ -249,6 +273,8 @@ class StabilityResult:
         Returns
         -------
         dict
+            The eigenvalues and their numbers, the verdict and the Lyapunov certificate
+            (JSON-ready).
         """
         out = {
             "stable": self.stable,
@@ -283,6 +309,22 @@ def stability(model: Any, tol: float = 1e-9, lyapunov: bool = True) -> Stability
     StabilityResult
         With the state names of a named model (``state_names`` or python-control's
         ``state_labels``).
+
+    See Also
+    --------
+    stability_margins : Gain, phase and delay margins of a loop.
+    dmeda_ctrl.analysis.linearisation.linearise : A model's state-space form.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> result = dc.stability([[0.0, 1.0], [-4.0, -0.5]])     # a damped oscillator
+    >>> result.verdict, round(result.min_damping, 3)
+    ('stable', 0.125)
+    >>> result.natural_frequencies.round(6).tolist()          # √(k/m) = 2 rad/s
+    [2.0, 2.0]
+    >>> dc.stability([[0.0, 1.0], [4.0, 0.0]]).verdict
+    'unstable'
     """
     A = state_matrix(model)
     if A.shape[0] == 0:
@@ -351,6 +393,7 @@ def stability_reason(A: Any, result: StabilityResult) -> str:
     Returns
     -------
     str
+        For example ``"stable: slowest pole -1±3j (time constant 1 s)"``.
     """
     A = np.asarray(A, dtype=float)
     names = result.state_names or tuple(f"x{i}" for i in range(A.shape[0]))
@@ -395,6 +438,11 @@ def rhp_pole_count(poles: Any, scale: float | None = None, rtol: float = 1e-7) -
     Returns
     -------
     int
+        0 for a stable open loop (the Nyquist criterion's P).
+
+    See Also
+    --------
+    stability_margins : Uses it for the Nyquist criterion.
     """
     p = np.asarray(poles, dtype=complex).ravel()
     if p.size == 0:
@@ -455,6 +503,20 @@ class MarginResult:
     closed_loop_reason : str
         Why (:func:`stability_reason` of the closed loop, with the loop's state names): an
         uncontrolled integrator reads ``marginally stable: pole 0 from theta (not fed back)``.
+
+    See Also
+    --------
+    stability_margins : Builds it.
+
+    Examples
+    --------
+    >>> import control as ct
+    >>> import dmeda_ctrl as dc
+    >>> margins = dc.stability_margins(ct.tf([4.0], [1.0, 3.0, 3.0, 1.0]))    # 4 / (s + 1)³
+    >>> round(float(margins.gain_margin), 3), round(float(margins.phase_crossover_rad_s), 3)  # 8/4 at √3
+    (2.0, 1.732)
+    >>> margins.to_dict()["closed_loop_stable"]
+    True
     """
 
     gain_margin: float
@@ -475,6 +537,8 @@ class MarginResult:
         Returns
         -------
         dict
+            The margins and frequencies (infinity as ``None``), the channel and the
+            closed-loop verdict.
         """
         gm = self.gain_margin
         return {
@@ -537,11 +601,30 @@ def stability_margins(
     Returns
     -------
     MarginResult
+        The margins with their crossover frequencies, the delay and stability (``1/‖S‖∞``)
+        margins, and whether the closed loop ``L/(1 + L)`` is stable (from its poles, not
+        from the margins).
 
     Raises
     ------
     AnalysisError
         Not a python-control system, or an unknown / ambiguous channel.
+
+    See Also
+    --------
+    stability : Eigenvalues of the closed loop.
+    dmeda_ctrl.analysis.loops.loop_analysis : The robot's loops cut one channel at a time.
+
+    Examples
+    --------
+    >>> import control as ct
+    >>> import dmeda_ctrl as dc
+    >>> margins = dc.stability_margins(ct.tf([10.0], [1.0, 2.0, 0.0]))    # L = 10 / (s (s + 2))
+    >>> print(f"PM {margins.phase_margin_deg:.1f} deg at {margins.gain_crossover_rad_s:.2f} rad/s, "
+    ...       f"delay margin {margins.delay_margin_s:.3f} s")
+    PM 34.9 deg at 2.86 rad/s, delay margin 0.213 s
+    >>> margins.gain_margin, margins.closed_loop_stable                   # phase never reaches -180
+    (inf, True)
     """
     import control
 

@@ -82,6 +82,21 @@ class BatchResult:
         Signal name -> ndarray (N, len(trace_times)) (empty without traces).
     meta : dict
         Duration, dt, runs per call, threads, ...
+
+    See Also
+    --------
+    simulate_batch : Builds it.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> loop = dc.closed_loop(reference="line")
+    >>> batch = dc.simulate_batch(loop, [{"kv": 80.0}, {"kv": 120.0}], 0.2, dt=0.002, threads=1)
+    >>> batch.metric("position_error_max").shape
+    (2,)
+    >>> row = batch.rows()[0]
+    >>> row["kv"], row["diverged"]
+    (80.0, False)
     """
 
     parameters: np.ndarray
@@ -109,6 +124,7 @@ class BatchResult:
         Returns
         -------
         ndarray (N,)
+            NaN for the runs that diverged.
         """
         if name not in self.metrics:
             import difflib
@@ -124,6 +140,7 @@ class BatchResult:
         Returns
         -------
         list of dict
+            The table a CSV or JSON writer takes.
         """
         out = []
         for i in range(len(self)):
@@ -149,6 +166,7 @@ def parameter_matrix(loop: ClosedLoop, parameters: Any) -> np.ndarray:
     Returns
     -------
     ndarray (N, n_p)
+        One row per run, columns in the loop's parameter order.
     """
     if isinstance(parameters, Mapping):
         parameters = [parameters]
@@ -382,6 +400,24 @@ def simulate_batch(
     Returns
     -------
     BatchResult
+        Per run: the parameter vector, every metric (NaN where the run diverged), the
+        divergence flag and message, the noise seed and the optional traces.
+
+    See Also
+    --------
+    dmeda_ctrl.models.simulate.simulate : One run with its full time series.
+    dmeda_ctrl.analysis.robustness.robustness_study : Monte Carlo over parameter distributions.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> loop = dc.closed_loop(reference="line")
+    >>> batch = dc.simulate_batch(loop, [{"mass": 10.0}, {"mass": 14.0}], 0.5, dt=0.002,
+    ...                           initial_offset=0.1, threads=1)
+    >>> batch.parameters[:, loop.parameters.names.index("mass")].tolist()
+    [10.0, 14.0]
+    >>> batch.diverged.tolist(), batch.metrics["position_error_max"].round(2).tolist()
+    ([False, False], [0.1, 0.1])
     """
     params = parameter_matrix(loop, parameters)
     n = params.shape[0]

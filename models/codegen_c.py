@@ -25,7 +25,8 @@ per instruction, every intermediate a ``const`` local (single assignment).  Henc
   in extended precision (``FLT_EVAL_METHOD == 0``, as on x86-64 and ARMv7-M/v8 FPUs).
 * **float**: the same statements with the constants rounded to float; :func:`emulate`
   evaluates the instruction list in NumPy ``float32`` and matches the C bit for bit; the
-  difference to the double design is bounded in the tests and the deployment docs.
+  relative difference to the double design must stay within
+  :data:`~.codegen_run.FLOAT_BOUND` (:func:`~.codegen_run.verify_c` checks it).
 * Limits use ``fmin``/``fmax`` written as small static functions (NaN rule of C99's), so a
   linear controller needs no ``<math.h>``; only operations the model itself uses
   (``sin``, ``sqrt`` …) include it and need ``-lm``.
@@ -268,6 +269,7 @@ class CCode:
         Returns
         -------
         dict
+            What :func:`write_c` writes: the header, the source, a README and a Makefile.
         """
         return {
             f"{self.prefix}.h": self.header,
@@ -353,6 +355,7 @@ def generate_c(controller: Any, precision: str = "double", prefix: str = "ctrl")
     Returns
     -------
     CCode
+        The header and the source, with the design described in the header's comment.
 
     Raises
     ------

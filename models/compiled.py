@@ -175,6 +175,8 @@ def compile_function(
     Returns
     -------
     CompiledFunction
+        The Function to call (native when compilation succeeded), whether it is compiled or
+        came from the cache, and the seconds it took.
     """
     start = time.perf_counter()
     cc = _compiler()
@@ -219,6 +221,8 @@ def compile_cached(
     Returns
     -------
     CompiledFunction
+        The Function to call (native when compilation succeeded), whether it came from the
+        cache, and the seconds it took.
     """
     start = time.perf_counter()
     cc = _compiler()

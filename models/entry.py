@@ -65,6 +65,7 @@ def model_names() -> tuple[str, ...]:
     Returns
     -------
     tuple of str
+        ``"robot"`` first, then the built-in models.
     """
     return ("robot", *BUILTIN_MODELS)
 
@@ -131,6 +132,8 @@ class ModelLoop:
         Returns
         -------
         dict
+            The operating point as :func:`~dmeda_ctrl.analysis.linearisation.linearise`
+            takes it.
         """
         if self.x0 is None or self.u0 is None or self.p0 is None:
             raise ModelError("the robot model has no single operating point; use its config")
@@ -147,6 +150,7 @@ def is_loop(value: Any) -> bool:
     Returns
     -------
     bool
+        Whether the analysis commands can take *value* as a closed loop.
     """
     return all(hasattr(value, a) for a in LOOP_PROTOCOL)
 
@@ -269,6 +273,8 @@ def resolve_model(
     Returns
     -------
     ModelLoop
+        The closed loop and the operating point (state, loop inputs, parameters) it is
+        analysed at; for the robot only its configuration.
 
     Raises
     ------
@@ -276,6 +282,21 @@ def resolve_model(
         Unknown name, a failing or wrong model file, unknown channels or parameters,
         parameters without values, a point that is not an equilibrium (without *trim*) or
         that no constant control input holds (with *trim*).
+
+    See Also
+    --------
+    model_names : The built-in model names.
+    dmeda_ctrl.models.adrc.adrc_controller : How a model's loop is closed.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> from dmeda_ctrl.models.entry import resolve_model
+    >>> resolved = resolve_model("cartpole")
+    >>> resolved.loop.states.names[:4], resolved.trimmed
+    (('x', 'theta', 'dx', 'dtheta'), False)
+    >>> dc.stability(dc.linearise(resolved.loop, resolved.x0, resolved.u0, resolved.p0)).verdict
+    'stable'
     """
     parameters = dict(parameters or {})
     if model == "robot":

@@ -188,6 +188,7 @@ class ESOModel:
         Returns
         -------
         ndarray of complex
+            ``−β1/2 ± √(β1²/4 − β2)``: a double pole at −ω_o for bandwidth gains.
         """
         return eso_error_poles(self.gains.beta1, self.gains.linear_zone_beta2)
 
@@ -206,6 +207,8 @@ class ESOModel:
         Returns
         -------
         ndarray (4,)
+            ``(z1_v, z1_ω, z2_v, z2_ω)``: the velocity estimates, then the disturbance
+            estimates.
         """
         return np.array([*velocity, *disturbance], dtype=float)
 
@@ -222,6 +225,12 @@ def eso_model(gains: ESOGains | None = None) -> ESOModel:
     Returns
     -------
     ESOModel
+        The observer of both velocity channels as CasADi Functions, with its state layout.
+
+    See Also
+    --------
+    design_eso : An observer of one channel and any order.
+    dmeda_ctrl.analysis.observer.analyse_observer : Poles, bandwidth and noise gain of the gains.
     """
     gains = gains or ESOGains()
     if not isinstance(gains, ESOGains):
@@ -249,6 +258,10 @@ def bandwidth_gains(order: int, bandwidth: float) -> tuple[float, ...]:
     -------
     tuple of float
         ``(β_1, …, β_n)``; the error dynamics have the n-fold pole ``−ω_o``.
+
+    See Also
+    --------
+    design_eso : An observer with these gains.
     """
     n = require_int("order", order, 2, MAX_ESO_ORDER, ModelError)
     w = require_positive("bandwidth", bandwidth, ModelError)
@@ -278,6 +291,21 @@ class ESODesign:
     states : Layout
         Names of ``z`` (``<prefix>1 … <prefix>n``; the last estimates the total
         disturbance f).
+
+    See Also
+    --------
+    design_eso : Builds it.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> eso = dc.design_eso(2, b0=1.0, bandwidth=40.0)
+    >>> eso.relative_degree, eso.gains
+    (1, (80.0, 1600.0))
+    >>> eso.to_gains()                             # the robot's ESO form of an order-2 design
+    ESOGains(beta1=80.0, beta2=1600.0, alpha=1.0, delta=0.01)
+    >>> eso.function([0.0, 0.0], 1.0, 0.0).full().ravel().tolist()   # ż for an output error of 1
+    [80.0, 1600.0]
     """
 
     order: int
@@ -315,6 +343,7 @@ class ESODesign:
         Returns
         -------
         ndarray (n + 1,)
+            Leading coefficient 1; its roots are the observer poles (:meth:`poles`).
         """
         return np.array([1.0, *self.linear_zone_beta])
 
@@ -353,6 +382,7 @@ class ESODesign:
         Returns
         -------
         ESOGains
+            ``β1``, ``β2`` and the ``fal`` settings of the last state.
 
         Raises
         ------
@@ -380,6 +410,8 @@ class ESODesign:
         Returns
         -------
         ndarray (n,)
+            ``(y0, derivatives…, disturbance)``: the output, its derivatives (zero when not
+            given) and the total disturbance.
         """
         z = np.zeros(self.order)
         z[0] = float(y0)
@@ -442,12 +474,33 @@ def design_eso(
     Returns
     -------
     ESODesign
+        The gains, the observer ``eso(z, y, u) -> zdot`` and the names of its states (the
+        last one estimates the total disturbance f).
 
     Raises
     ------
     ModelError
         Order out of range, b0 zero or not finite, neither or both of bandwidth/beta,
         gains of the wrong count or not positive, bad ``fal`` settings.
+
+    See Also
+    --------
+    bandwidth_gains : The gains of one bandwidth ω_o.
+    dmeda_ctrl.models.adrc.adrc_controller : A loop that designs its ESO with this function.
+    dmeda_ctrl.analysis.observer.analyse_observer : Poles, margins and square-wave test of a design.
+
+    Examples
+    --------
+    A third-order ESO (a second-order channel) with all poles at −ω_o = −10 rad/s:
+
+    >>> import dmeda_ctrl as dc
+    >>> eso = dc.design_eso(3, b0=2.0, bandwidth=10.0)
+    >>> eso.beta                                     # C(3, i) ω_o^i
+    (30.0, 300.0, 1000.0)
+    >>> eso.states.names
+    ('z1', 'z2', 'z3')
+    >>> eso.characteristic_polynomial().tolist()      # (s + 10)³
+    [1.0, 30.0, 300.0, 1000.0]
     """
     n = require_int("order", order, 2, MAX_ESO_ORDER, ModelError)
     gain = require_finite("b0", b0, ModelError)

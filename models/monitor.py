@@ -263,7 +263,7 @@ class DivergenceMonitor:
         Returns
         -------
         float
-            0 when no step above 1e-300 s is stable.
+            The step [s] the error message suggests; 0 when no step above 1e-300 s is stable.
         """
         if self.dt is None:
             return 1e-3
@@ -307,6 +307,7 @@ class DivergenceMonitor:
         Returns
         -------
         dict
+            JSON-ready, kept in the run's ``meta``.
         """
         return {
             "probes": self.probes,
@@ -621,6 +622,8 @@ def divergence_monitor(
     Returns
     -------
     DivergenceMonitor
+        Watches the run's states and raises :class:`~dmeda_ctrl.errors.DivergenceError` with
+        the time and the reason.
     """
     begin = time.thread_time()
     o = options or _DEFAULT_OPTIONS

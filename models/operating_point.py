@@ -44,6 +44,7 @@ def is_adrc_loop(loop: Any) -> bool:
     Returns
     -------
     bool
+        Whether the operating point is given on the plant's states.
     """
     return (
         callable(getattr(loop, "x0", None))
@@ -96,7 +97,7 @@ def _trim(loop: Any, xp: np.ndarray, u: np.ndarray, p: np.ndarray, d0: float) ->
             break
         step = float(J @ r) / den
         d -= step
-        if abs(step) <= 1e-15 * max(1.0, abs(d)):
+        if abs(step) <= 1e-15 * max(1.0, abs(d)):  # the step is at the rounding level of d
             break
     return base + e * d
 
@@ -170,6 +171,7 @@ def operating_point(
     Returns
     -------
     (ndarray, ndarray, ndarray, float)
+        ``(x0, u0, p0, residual)``: a residual above :data:`EQUILIBRIUM_TOL` is refused.
 
     Raises
     ------

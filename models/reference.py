@@ -95,6 +95,21 @@ class Reference:
     table : ReferenceTable or None
         The samples a table reference was built from (θ unwrapped); ``None`` for analytic
         references.
+
+    See Also
+    --------
+    line_reference, circle_reference, load_reference : The ways to make one.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmeda_ctrl as dc
+    >>> ref = dc.circle_reference(radius=2.0, speed=0.5)
+    >>> ref.sample(np.array([0.0, 1.0, 2.0])).shape        # one row (x, y, θ, v, ω, v̇, ω̇) per time
+    (3, 7)
+    >>> table = ref.to_table(np.linspace(0.0, 4.0, 5))      # samples to save as a file
+    >>> table.duration, table.name
+    (4.0, 'circle')
     """
 
     function: ca.Function
@@ -137,6 +152,7 @@ class Reference:
         Returns
         -------
         casadi expression (7,)
+            ``(x_r, y_r, θ_r, v_r, ω_r, v̇_r, ω̇_r)`` in terms of *t*.
         """
         return self.function(t)
 
@@ -151,6 +167,7 @@ class Reference:
         Returns
         -------
         ndarray (7,)
+            ``(x_r, y_r, θ_r, v_r, ω_r, v̇_r, ω̇_r)`` at *t*.
         """
         return np.asarray(self.function(float(t)), dtype=float).ravel()
 
@@ -165,6 +182,7 @@ class Reference:
         Returns
         -------
         ndarray (N, 7)
+            One row ``(x_r, y_r, θ_r, v_r, ω_r, v̇_r, ω̇_r)`` per time.
         """
         times = np.atleast_1d(np.asarray(times, dtype=float)).ravel()
         if times.size == 0:
@@ -195,6 +213,7 @@ class Reference:
         Returns
         -------
         ReferenceTable
+            The samples, ready to be saved as a reference file.
         """
         meta = dict(self.meta or {})
         meta.setdefault("source", self.name)
@@ -239,6 +258,19 @@ def line_reference(
     Returns
     -------
     Reference
+        The reference trajectory: its CasADi Function of t (pose, velocities and their
+        derivatives), its start time and duration.
+
+    See Also
+    --------
+    line_reference, circle_reference, load_reference
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> ref = dc.line_reference(speed=0.5, heading=0.0)
+    >>> ref.evaluate(2.0)[:4].tolist()             # x, y, θ, v at t = 2 s
+    [1.0, 0.0, 0.0, 0.5]
     """
     speed = _finite("speed", speed)
     heading = _finite("heading", heading)
@@ -277,6 +309,21 @@ def circle_reference(
     Returns
     -------
     Reference
+        The reference trajectory: its CasADi Function of t (pose, velocities and their
+        derivatives), its start time and duration.
+
+    See Also
+    --------
+    line_reference, circle_reference, load_reference
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> ref = dc.circle_reference(radius=2.0, speed=0.5)
+    >>> ref.evaluate(0.0)[:3].tolist()             # starts at (0, -R), heading 0
+    [0.0, -2.0, 0.0]
+    >>> float(ref.evaluate(0.0)[4])                # ω_r = v / R
+    0.25
     """
     radius = require_positive("radius", radius, ReferenceFileError)
     speed = _finite("speed", speed)
@@ -325,11 +372,17 @@ def table_reference(
     Returns
     -------
     Reference
+        The samples joined by straight lines in time.
 
     Raises
     ------
     ReferenceFileError
         Unequal lengths, fewer than 2 samples, non-finite values, non-increasing *t*.
+
+    See Also
+    --------
+    reference_from_table : From a :class:`~dmeda_ctrl.reference_table.ReferenceTable`.
+    load_reference : From a file.
     """
     table = ReferenceTable(t, x, y, theta, v, omega, dv=dv, domega=domega, meta=meta or {}, name=name)  # type: ignore[arg-type]
     return reference_from_table(table, method=method)
@@ -376,6 +429,12 @@ def reference_from_table(
     Returns
     -------
     Reference
+        The table's trajectory, interpolated between its samples.
+
+    See Also
+    --------
+    table_reference : From the sample arrays.
+    load_reference : From a file.
     """
     table = data if isinstance(data, ReferenceTable) else ReferenceTable.from_mapping(data, where)
     return Reference(
@@ -429,11 +488,30 @@ def load_reference(
     Returns
     -------
     Reference
+        The trajectory of the file, interpolated between its samples.
 
     Raises
     ------
     ReferenceFileError
         Unreadable file, malformed JSON, unknown/missing fields, bad samples.
+
+    See Also
+    --------
+    dmeda_ctrl.reference_table.ReferenceTable : The file's samples (``ReferenceTable.save``).
+    line_reference, circle_reference
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import dmeda_ctrl as dc
+    >>> table = dc.ReferenceTable(t=[0, 1, 2], x=[0, 0.5, 1], y=[0, 0, 0], theta=[0, 0, 0],
+    ...                           v=[0.5, 0.5, 0.5], omega=[0, 0, 0])
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = pathlib.Path(folder) / "line.json"
+    ...     _ = table.save(path)
+    ...     ref = dc.load_reference(path)
+    >>> round(float(ref.evaluate(1.5)[0]), 6)      # x between the samples
+    0.75
     """
     table = ReferenceTable.load(path)
     if span is not None:
@@ -461,6 +539,11 @@ def save_reference(
     Returns
     -------
     Path
+        The file written.
+
+    See Also
+    --------
+    load_reference : Reads the file back.
     """
     if isinstance(reference_or_table, Reference):
         table = reference_or_table.to_table(times)
@@ -493,11 +576,16 @@ def reference_from_spec(spec: str, method: str = "interpolant", span: float | No
     Returns
     -------
     Reference
+        The named or file trajectory.
 
     Raises
     ------
     ReferenceFileError
         Unknown spec (with a "did you mean") or a bad file.
+
+    See Also
+    --------
+    line_reference, circle_reference, load_reference : What the names map to.
     """
     spec = str(spec).strip()
     if spec == "line":

@@ -79,6 +79,23 @@ class SimulationResult:
         :func:`~.metrics.tracking_metrics` of the run.
     meta : dict
         Method, dt, seed, effective delay, controller, reference, disturbance, ...
+
+    See Also
+    --------
+    dmeda_ctrl.models.simulate.simulate : Produces it.
+    dmeda_ctrl.models.metrics.tracking_metrics : The metrics.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> result = dc.simulate(dc.closed_loop(reference="line"), 0.2, dt=0.002, compile=False)
+    >>> result.state_names[:5]
+    ('x', 'y', 'theta', 'v', 'omega')
+    >>> float(result.state("v")[0])                       # starts at the reference speed
+    0.5
+    >>> columns = result.columns()                    # the CSV columns by name
+    >>> list(columns)[0], columns["position_error"].shape
+    ('t', (101,))
     """
 
     t: np.ndarray
@@ -105,6 +122,7 @@ class SimulationResult:
         Returns
         -------
         ndarray
+            The column of :attr:`states` for that state, one value per sample time.
         """
         if name not in self.state_names:
             raise ModelError(f"unknown state {name!r}; states: {', '.join(self.state_names)}")
@@ -126,6 +144,8 @@ class SimulationResult:
         Returns
         -------
         dict
+            JSON-ready: the metrics by name, ``meta``, and with *series* every column as a
+            list.
         """
         out: dict[str, Any] = dict(self.metrics.to_dict())
         out["meta"] = dict(self.meta)
@@ -139,6 +159,7 @@ class SimulationResult:
         Returns
         -------
         dict
+            Column name -> ndarray (N,), ``t`` first.
         """
         cols = {"t": self.t}
         cols.update({n: self.states[:, i] for i, n in enumerate(self.state_names)})
@@ -162,6 +183,7 @@ class SimulationResult:
         Returns
         -------
         Path
+            The file written.
         """
         every = max(1, int(every))
         cols = self.columns()
@@ -181,6 +203,7 @@ class SimulationResult:
         Returns
         -------
         matplotlib.figure.Figure
+            The figure (also written to *path* when given).
         """
         from .plots import save_figure, tracking_figure  # matplotlib loads only when a figure is drawn
 
@@ -221,6 +244,7 @@ def output_function(
     Returns
     -------
     casadi.Function
+        Takes ``samples`` columns of states (and times, parameters) at once.
     """
     fun = loop.core_outputs if core else loop.outputs
     name = "sim_core_outputs" if core else "sim_outputs"
@@ -256,6 +280,7 @@ def cached_output_function(
     Returns
     -------
     casadi.Function
+        The same Function for the same loop content, built once.
     """
     key = (loop_digest(loop), int(samples), bool(compile), bool(core))
     fun = _OUTPUTS.get(key)
@@ -360,6 +385,7 @@ def assemble_result(
     Returns
     -------
     SimulationResult
+        The run's time series, its tracking metrics and its metadata.
     """
     if outputs is None:
         outputs = cached_output_function(loop, 2000, compile=False, core=applied is not None)
@@ -402,6 +428,7 @@ def run_metrics(
     Returns
     -------
     TrackingMetrics
+        The tracking metrics of the run (errors, overshoot, ITAE, disturbance estimation).
     """
     acc = MetricsAccumulator(times[0], loop.disturbance.profile.edges_until(times[-1]))
     acc.add(
@@ -443,6 +470,7 @@ def record_result(
     Returns
     -------
     SimulationResult
+        The run's time series, its tracking metrics and its metadata.
     """
     states = record["states"]
     sig = record

@@ -78,6 +78,7 @@ def cvodes_wall_time() -> float:
     Returns
     -------
     float
+        Seconds.
     """
     env = os.environ.get("DMEDA_CVODES_WALL_TIME", "").strip()
     if not env:
@@ -121,6 +122,8 @@ def check_run(duration: Any, dt: Any, method: str = "rk4", delay: float = 0.0) -
         raise ModelError(f"dt ({dt:g} s) must be smaller than the duration ({duration:g} s)")
     if delay >= duration:
         raise ModelError(f"the delay ({delay:g} s) must be shorter than the duration ({duration:g} s)")
+    # - 1e-9: a duration that is a whole number of steps up to rounding (1.0 / 0.1 is
+    # 10.000000000000002 in floats) must not get an extra step from the ceil below
     n_steps = duration / dt - 1e-9
     check_limit("samples", n_steps + 1, f"a simulation of {duration:g} s at dt = {dt:g} s")
     return duration, dt, int(math.ceil(n_steps))
@@ -281,6 +284,8 @@ def simulate(
     Returns
     -------
     SimulationResult
+        The time series (states, reference, commands, torques, disturbance estimate,
+        errors), the tracking metrics of the run and its metadata.
 
     Raises
     ------
@@ -289,6 +294,25 @@ def simulate(
     DivergenceError, SimulationError
         Diverged / unstable fixed step (one line with time and reason); CVODES failed or
         exceeded its budget.
+
+    See Also
+    --------
+    dmeda_ctrl.models.closed_loop.closed_loop : Build the loop.
+    dmeda_ctrl.models.batch.simulate_batch : One run per parameter set.
+    dmeda_ctrl.fmu.master.cosimulate : The same loop with the plant as an FMU.
+
+    Examples
+    --------
+    Start 0.1 m beside a straight line and watch the error shrink (``compile=False`` skips
+    the native build, which a one-second run does not repay):
+
+    >>> import dmeda_ctrl as dc
+    >>> loop = dc.closed_loop(reference="line")
+    >>> result = dc.simulate(loop, 1.0, dt=0.002, initial_offset=0.1, compile=False)
+    >>> float(result.t[-1]), result.states.shape
+    (1.0, (501, 9))
+    >>> print(f"{result.metrics.position_error_max:.2f} m -> {result.metrics.position_error_final:.3f} m")
+    0.10 m -> 0.019 m
     """
     duration, dt, n_steps = check_run(duration, dt, method, loop.options.delay)
     if delay_method not in DELAY_METHODS:
@@ -365,6 +389,7 @@ def _pieces(times: np.ndarray, bounds: list[float], dt: float) -> list[tuple[flo
     out = []
     size = max(1, min(_CVODES_PIECE, int(round(_CVODES_PIECE_SECONDS / dt))))
     for a, b in zip(bounds[:-1], bounds[1:]):
+        # relative slack: a sample time equal to the bound b up to rounding belongs to this piece
         idx = np.flatnonzero((times > a) & (times <= b + 1e-12 * max(1.0, abs(b))))
         start = a
         for k in range(0, max(idx.size, 1), size):

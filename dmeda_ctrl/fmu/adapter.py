@@ -4,8 +4,8 @@ One interface for the co-simulation master whatever the FMU is. Instantiation go
 FMPy's public classes (``FMU2Model``, ``FMU2Slave``, ``FMU3Model``, ``FMU3Slave``: callbacks,
 resource location); every other FMI call goes through this module's own ``ctypes`` binding
 of the FMU's shared library with the C signatures of the standard, so no private FMPy
-attribute is used (the package's declared lower bound, FMPy 0.3.20, and 0.3.32 both pass the
-FMU test-suite). Value-reference and value buffers are ctypes arrays allocated once
+attribute is used and the calls do not change with the FMPy version (the lowest supported
+one is the lower bound declared in ``pyproject.toml``, 0.3.30). Value-reference and value buffers are ctypes arrays allocated once
 (:class:`ValueBuffer`), so a communication step costs a handful of foreign calls.
 
 Statuses are named (``Discard``, ``Error``, ...), never shown as numbers. A terminate request
@@ -273,6 +273,7 @@ class FMUAdapter(ModelExchangeCalls):
         Returns
         -------
         list of ValueBuffer
+            Each buffer holds the values and value references of one variable type.
         """
         groups: dict[str, list[VariableInfo]] = {}
         for n in names:
@@ -291,6 +292,7 @@ class FMUAdapter(ModelExchangeCalls):
         Returns
         -------
         ValueBuffer
+            The values and value references, ready for the fast getter/setter.
         """
         return ValueBuffer([self.variables[n] for n in names])
 
@@ -314,6 +316,7 @@ class FMUAdapter(ModelExchangeCalls):
         Returns
         -------
         callable
+            ``f()``: one FMI get call that fills *buf* in place.
         """
         return self._bind(buf, get=True)
 
@@ -328,6 +331,7 @@ class FMUAdapter(ModelExchangeCalls):
         Returns
         -------
         callable
+            ``f()``: one FMI set call from *buf*.
         """
         return self._bind(buf, get=False)
 
@@ -438,6 +442,7 @@ class FMUAdapter(ModelExchangeCalls):
         Returns
         -------
         callable
+            ``f(k, t, h)``; raises when the FMU discards or fails the step.
         """
         get, what = self._accessor(buf, True)
         if self.fmi3 or buf.type in ("String", "Boolean") or buf.n_vr == 0:
@@ -527,5 +532,6 @@ def adapter_for(handle: FMUHandle, instance_name: str = "plant") -> FMUAdapter:
     Returns
     -------
     FMUAdapter
+        The calls of the FMU's FMI version and interface behind one interface.
     """
     return FMUAdapter(handle, instance_name)

@@ -90,6 +90,7 @@ class Block:
         Returns
         -------
         list of str
+            The names a connection can target, in the block's order.
         """
         return [n for n, p in self.variables.items() if p.causality == "input"]
 
@@ -100,6 +101,7 @@ class Block:
         Returns
         -------
         list of str
+            The names a connection can read, in the block's order.
         """
         return [n for n, p in self.variables.items() if p.causality == "output"]
 
@@ -117,6 +119,7 @@ class Block:
         Returns
         -------
         set of str
+            Empty when *output* only depends on the state (no algebraic loop through it).
         """
         return self._deps.get(output, set())
 
@@ -177,6 +180,7 @@ class Block:
         Returns
         -------
         callable
+            Called by the master at communication point k, time t.
         """
         return _noop2
 
@@ -186,6 +190,7 @@ class Block:
         Returns
         -------
         callable
+            Called by the master at communication point k, time t.
         """
         return _noop2
 
@@ -195,6 +200,8 @@ class Block:
         Returns
         -------
         callable
+            Called by the master with the step h; raises when the block cannot make the
+            step.
         """
         return _noop3
 
@@ -229,6 +236,8 @@ class Block:
         Returns
         -------
         list of (str, ndarray)
+            Column prefix and the array whose current values the master copies into the
+            result.
         """
         return []
 
@@ -238,6 +247,7 @@ class Block:
         Returns
         -------
         dict
+            JSON-ready facts (kind, interface, counters) for the run's ``meta``.
         """
         return {"kind": self.kind}
 
@@ -266,6 +276,20 @@ class FMUBlock(Block):
         Interface to use (``auto`` prefers CS).
     handle : FMUHandle, optional
         An already opened FMU (then *path* is only used for messages).
+
+    See Also
+    --------
+    dmeda_ctrl.fmu.system.System : Where blocks are connected and run.
+    dmeda_ctrl.fmu.native.NativeBlock : A CasADi Function as a block.
+
+    Examples
+    --------
+    (Skipped by the doctest run, it needs an FMU; see :func:`~dmeda_ctrl.fmu.export.export_model`.)
+
+    >>> import dmeda_ctrl as dc
+    >>> plant = dc.FMUBlock("plant", "plant.fmu")                              # doctest: +SKIP
+    >>> plant.inputs[:2]                                                      # doctest: +SKIP
+    ['tau_r', 'tau_l']
     """
 
     kind = "fmu"
@@ -439,6 +463,8 @@ class FMUBlock(Block):
         Returns
         -------
         tuple
+            ``(buffer, slice)``: the values of *name* are ``buffer[slice]``, read in place
+            by the master.
         """
         b = self._out[name]
         return b.view, b.offsets[name]
@@ -454,6 +480,8 @@ class FMUBlock(Block):
         Returns
         -------
         tuple
+            ``(buffer, slice)``: the master writes the values of *name* into
+            ``buffer[slice]``.
         """
         b = self._in[name]
         return b.view, b.offsets[name]
@@ -464,6 +492,7 @@ class FMUBlock(Block):
         Returns
         -------
         callable
+            ``f(k, t)``, called before the FMU is read or stepped.
         """
         setters = self._setters
         if not setters:
@@ -513,6 +542,7 @@ class FMUBlock(Block):
         Returns
         -------
         callable
+            ``f(k, t)`` updating the output buffers.
         """
         getters = self._getters
 
@@ -528,6 +558,7 @@ class FMUBlock(Block):
         Returns
         -------
         callable
+            ``f(k, t, h)``; raises when the FMU refuses the step.
         """
         getters = self._getters
         if self.interface == "CS":
@@ -558,6 +589,7 @@ class FMUBlock(Block):
         Returns
         -------
         list of (str, ndarray)
+            Column prefix and buffer for each value type with outputs.
         """
         return [(f"{self.name}:{i}", b.view) for i, b in enumerate(self._out_bufs)]
 
@@ -567,6 +599,7 @@ class FMUBlock(Block):
         Returns
         -------
         list of (str, ValueBuffer)
+            The buffer and the variables whose values it holds, in column order.
         """
         return [(f"{self.name}:{i}", b) for i, b in enumerate(self._out_bufs)]
 
@@ -576,6 +609,8 @@ class FMUBlock(Block):
         Returns
         -------
         dict
+            JSON-ready: the FMU's identifier, FMI version, interface and (ME) the event
+            counts.
         """
         out: dict[str, Any] = {
             "kind": self.kind,

@@ -75,6 +75,7 @@ class ContinuousPart(Protocol):
         Returns
         -------
         ndarray
+            The continuous states x at the current time (modifying it changes nothing).
         """
         ...
 
@@ -91,6 +92,7 @@ class ContinuousPart(Protocol):
         Returns
         -------
         ndarray
+            The state derivative, safe to keep across calls.
         """
         ...
 
@@ -107,6 +109,8 @@ class ContinuousPart(Protocol):
         Returns
         -------
         ndarray
+            The event indicators z; an event lies between two points where the sign of z
+            changes.
         """
         ...
 
@@ -127,6 +131,7 @@ class ContinuousPart(Protocol):
         Returns
         -------
         bool
+            True when the part asks for an event after this step.
         """
         ...
 
@@ -136,6 +141,8 @@ class ContinuousPart(Protocol):
         Returns
         -------
         EventInfo
+            What the event iteration found: new discrete states, a changed state vector,
+            termination, the next time event.
         """
         ...
 
@@ -145,6 +152,7 @@ class ContinuousPart(Protocol):
         Returns
         -------
         ndarray
+            Scale of each state, for the error norm of the integrator.
         """
         ...
 
@@ -160,6 +168,7 @@ def crossed(z0: np.ndarray, z1: np.ndarray) -> bool:
     Returns
     -------
     bool
+        True when an event lies between the two points (located next by bisection).
     """
     return bool(np.any((z0 > 0.0) != (z1 > 0.0)))
 
@@ -184,6 +193,7 @@ class FMUPart:
         Returns
         -------
         ndarray
+            The FMU's state vector at the current time.
         """
         return self.fmu.get_states().copy()
 
@@ -200,6 +210,7 @@ class FMUPart:
         Returns
         -------
         ndarray
+            The FMU's state derivative.
         """
         self.fmu.set_time(t)
         self.fmu.set_states(x)
@@ -218,6 +229,7 @@ class FMUPart:
         Returns
         -------
         ndarray
+            The FMU's event indicators z; an event lies where the sign of z changes.
         """
         self.fmu.set_time(t)
         self.fmu.set_states(x)
@@ -242,6 +254,7 @@ class FMUPart:
         Returns
         -------
         bool
+            True when the FMU asks for an event after this step.
         """
         return self.fmu.completed_step()
 
@@ -251,6 +264,8 @@ class FMUPart:
         Returns
         -------
         EventInfo
+            What the FMU's event iteration returned (discrete states, values changed,
+            termination, next time event).
         """
         self.fmu.enter_event_mode()
         info = self.fmu.event_iteration()
@@ -264,6 +279,7 @@ class FMUPart:
         Returns
         -------
         ndarray
+            The FMU's nominal value of each state, as it reports them.
         """
         return self.fmu.get_nominals()
 

@@ -78,6 +78,7 @@ def resolve_mapping(mapping: Mapping[str, str] | None) -> dict[str, str]:
     Returns
     -------
     dict
+        Every canonical name with the FMU variable it is read from or written to.
     """
     mapping = dict(mapping or {})
     for key, value in mapping.items():
@@ -104,6 +105,12 @@ def controller_function(loop: Any) -> ca.Function:
     Returns
     -------
     casadi.Function
+        The controller of the closed loop with the plant cut out: measurements in, torques
+        out.
+
+    See Also
+    --------
+    controller_block : The Function as a block of a :class:`~dmeda_ctrl.fmu.system.System`.
     """
     if loop.n_states != loop.n_core:
         raise ModelError(
@@ -154,6 +161,13 @@ def controller_block(loop: Any, name: str = "ctrl", p: Any = None, x0: Any = Non
     Returns
     -------
     NativeBlock
+        A block named *name* whose inputs are the plant's measurements and whose outputs are
+        the torques.
+
+    See Also
+    --------
+    controller_function : The Function inside the block.
+    cosimulate : Runs it against a plant FMU.
     """
     fun = controller_function(loop)
     n_plant = PLANT_STATES.size
@@ -269,6 +283,21 @@ def cosimulate(
     DivergenceError
         When :func:`check_divergence` rejects the run (non-finite values, a position error or
         speeds beyond the monitor's bounds, exponential growth).
+
+    See Also
+    --------
+    dmeda_ctrl.models.simulate.simulate : The same loop simulated natively.
+    dmeda_ctrl.fmu.export.export_plant_fmu : A plant FMU to co-simulate.
+
+    Examples
+    --------
+    (Skipped by the doctest run, it needs a plant FMU.)
+
+    >>> import dmeda_ctrl as dc
+    >>> plant = dc.export_plant_fmu("plant.fmu")                               # doctest: +SKIP
+    >>> result = dc.cosimulate(plant.path, duration=2.0, step=0.001)           # doctest: +SKIP
+    >>> result.meta["coupling"]                                               # doctest: +SKIP
+    'zoh'
     """
     duration, step, loop, x0, p = _inputs(duration, step, coupling, loop, reference, config, x0, p)
     names = resolve_mapping(mapping)

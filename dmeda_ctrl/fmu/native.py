@@ -52,6 +52,25 @@ class NativeBlock(Block):
         How the states advance over a communication step with the inputs held: one RK4
         step (the ODE with held inputs, accurately) or one forward-Euler step (the
         sampled-data controller a digital implementation runs).
+
+    See Also
+    --------
+    dmeda_ctrl.fmu.system.System : Where blocks are connected and run.
+
+    Examples
+    --------
+    The spring-mass ``ẍ = (F − 8x)/2`` released at x = 1 m, alone in a system:
+
+    >>> import casadi as ca
+    >>> import dmeda_ctrl as dc
+    >>> x, u, t, p = ca.SX.sym("x", 2), ca.SX.sym("F"), ca.SX.sym("t"), ca.SX.sym("p", 0)
+    >>> spring = ca.Function("spring", [x, u, t, p], [x[0], ca.vertcat(x[1], (u - 8 * x[0]) / 2)])
+    >>> plant = dc.NativeBlock("plant", spring, inputs=["F"], outputs=["x"], states=["x", "v"],
+    ...                        x0=[1.0, 0.0])
+    >>> with dc.System([plant], []) as system:
+    ...     result = system.run(1.0, 0.01)
+    >>> round(float(result.outputs["plant.x"][-1]), 6)    # cos(2 t) at t = 1 s
+    -0.416147
     """
 
     kind = "native"
@@ -172,6 +191,8 @@ class NativeBlock(Block):
         Returns
         -------
         tuple
+            ``(array, slice)``: the values of *name* are ``array[slice]``, read in place by
+            the master.
         """
         i = self.output_names.index(name)
         return self.y, slice(i, i + 1)
@@ -187,6 +208,8 @@ class NativeBlock(Block):
         Returns
         -------
         tuple
+            ``(array, slice)``: the master writes the values of *name* into
+            ``array[slice]``.
         """
         i = self.input_names.index(name)
         return self.u, slice(i, i + 1)
@@ -197,6 +220,7 @@ class NativeBlock(Block):
         Returns
         -------
         callable
+            ``f(k, t)``, called by the master once the inputs of step k are set.
         """
         tbuf, call = self.stepper.args[2], self.stepper
 
@@ -212,6 +236,7 @@ class NativeBlock(Block):
         Returns
         -------
         callable
+            ``f(k, t, h)``, called by the master to move the block from *t* to *t + h*.
         """
         if self.stage:
             raise FMUInputError(f"{self.name}: a native block in stage coupling is advanced by the system")
@@ -238,6 +263,8 @@ class NativeBlock(Block):
         Returns
         -------
         list of (str, ndarray)
+            Column prefix and array of the outputs and of the states, copied into the result
+            at each communication point.
         """
         return [(f"{self.name}:y", self.y), (f"{self.name}:x", self.x)]
 
@@ -247,6 +274,7 @@ class NativeBlock(Block):
         Returns
         -------
         dict
+            JSON-ready: kind, state/input/output counts and the discretisation.
         """
         return {"kind": self.kind, "function": self.function.name(), "states": list(self.state_names)}
 
@@ -342,6 +370,7 @@ class SignalBlock(Block):
         Returns
         -------
         tuple
+            ``(row, slice)``: the values of *name* at the current step are ``row[slice]``.
         """
         i = self.output_names.index(name)
         return self.y, slice(i, i + 1)
@@ -352,6 +381,7 @@ class SignalBlock(Block):
         Returns
         -------
         callable
+            ``f(k, t, h)`` that does nothing (the table is indexed by step).
         """
         return _noop3
 
@@ -361,6 +391,7 @@ class SignalBlock(Block):
         Returns
         -------
         list of (str, ndarray)
+            Column prefix and array of the tabulated signal values.
         """
         return [(f"{self.name}:y", self.y)]
 

@@ -50,6 +50,7 @@ def run_system(
     Returns
     -------
     SystemResult
+        The communication times, outputs and native states, and how the run ended.
     """
     wall = time.perf_counter()
     plan = RunPlan(system, t0, h, n_steps, h_last)
@@ -148,6 +149,7 @@ def _finish_step(
 ) -> int:
     """An FMU stopped exactly at t_{k+1}: advance the other blocks, record t_{k+1} if all agree."""
     t, h = plan.t0 + k * plan.h, plan.step_at(k)
+    # "exactly": equal to t_{k+1} up to the rounding of t0 + k·h and of the FMU's own clock
     if abs(stop.t - (t + h)) > 1e-9 * max(1.0, abs(t + h)):
         return k
     try:
@@ -270,6 +272,7 @@ def build_result(
     Returns
     -------
     SystemResult
+        The communication times, outputs and native states, and how the run ended.
     """
     n = k_done + 1
     by_key = {key: arr[:n] for key, _, arr in recs}

@@ -114,6 +114,13 @@ class SystemOptions:
         Wall-time limit of a run [s].
     sequence : tuple of str
         Gauss–Seidel order of the instances (default: the order of the blocks).
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> options = dc.SystemOptions(order="gauss-seidel", sequence=("plant", "ctrl"))
+    >>> options.coupling, options.solver
+    ('zoh', 'rk4')
     """
 
     order: str = "jacobi"
@@ -209,6 +216,33 @@ class System:
         ``"instance.name" -> value`` (lists for arrays), set before initialisation.
     options : SystemOptions, optional
         Master options.
+
+    See Also
+    --------
+    SystemOptions : How the blocks are advanced.
+    dmeda_ctrl.fmu.native.NativeBlock, dmeda_ctrl.fmu.blocks.FMUBlock : The blocks.
+    dmeda_ctrl.fmu.systemfile.load_system : A system from a TOML or SSP file.
+
+    Examples
+    --------
+    A mass-spring plant and a proportional controller ``F = -kp x``, two native blocks
+    (FMUBlocks connect the same way):
+
+    >>> import casadi as ca
+    >>> import dmeda_ctrl as dc
+    >>> x, u, t, p = ca.SX.sym("x", 2), ca.SX.sym("F"), ca.SX.sym("t"), ca.SX.sym("p", 0)
+    >>> spring = ca.Function("spring", [x, u, t, p], [x[0], ca.vertcat(x[1], (u - 8 * x[0]) / 2)])
+    >>> plant = dc.NativeBlock("plant", spring, inputs=["F"], outputs=["x"], states=["x", "v"],
+    ...                        x0=[1.0, 0.0])
+    >>> e, none, kp = ca.SX.sym("e"), ca.SX.sym("s", 0), ca.SX.sym("kp")
+    >>> law = ca.Function("p_control", [none, e, t, kp], [-kp * e, none])
+    >>> controller = dc.NativeBlock("ctrl", law, inputs=["x"], outputs=["F"], states=[],
+    ...                             parameters=["kp"], p0=[8.0])
+    >>> with dc.System([plant, controller], [("plant.x", "ctrl.x"), ("ctrl.F", "plant.F")]) as system:
+    ...     result = system.run(1.0, 0.001)
+    >>> x_end = result.outputs["plant.x"][-1]        # ẍ = -(8 + 8) x / 2: x = cos(√8 t)
+    >>> round(float(x_end), 2), result.complete
+    (-0.95, True)
     """
 
     def __init__(
@@ -341,6 +375,8 @@ class System:
         Returns
         -------
         SystemResult
+            The communication times, every block output and native state at those times, and
+            how the run ended.
 
         Raises
         ------
@@ -350,9 +386,10 @@ class System:
         """
         duration = require_positive("duration", duration, error=FMUInputError)
         step = require_positive("step", step, error=FMUInputError)
+        # relative slack: a step equal to the duration up to rounding is one whole step
         if step > duration * (1 + 1e-12):
             raise FMUInputError(f"step ({step:g} s) must not exceed the duration ({duration:g} s)")
-        n_steps = int(math.ceil(duration / step - 1e-9))
+        n_steps = int(math.ceil(duration / step - 1e-9))  # - 1e-9: 1.0 / 0.1 is 10, not 11 steps
         check_limit("samples", n_steps + 1, f"co-simulating {duration:g} s at a step of {step:g} s")
         t0 = float(start_time)
         last = last_step_length(t0, duration, step, n_steps)

@@ -63,6 +63,7 @@ def reflect_into_bounds(X: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> 
     Returns
     -------
     ndarray
+        The same shape as *X*, every row inside the box.
     """
     X = np.where(lower > X, 2.0 * lower - X, X)
     X = np.where(upper < X, 2.0 * upper - X, X)
@@ -92,6 +93,17 @@ class OptimizeResult:
         Wall time of the run.
     stop_reason : str
         Which termination criterion fired.
+
+    See Also
+    --------
+    minimize : Builds it.
+
+    Examples
+    --------
+    >>> import dmeda_ctrl as dc
+    >>> result = dc.minimize(lambda x: float(abs(x[0] - 2.0)), [0.0], [5.0], max_evaluations=500, seed=3)
+    >>> round(float(result.x_best[0]), 2), result.history.shape[1]
+    (2.0, 3)
     """
 
     x_best: np.ndarray
@@ -111,6 +123,7 @@ class OptimizeResult:
         Returns
         -------
         dict
+            Every field; ``history`` rows as ``{"iteration", "evaluations", "best"}``.
         """
         return {
             "algorithm": self.algorithm,
@@ -173,6 +186,7 @@ class Run:
         Returns
         -------
         int
+            The number of points to evaluate next, never past the budget.
         """
         rem = self.remaining
         return int(max(1, min(n, rem))) if math.isfinite(rem) else int(n)
@@ -227,6 +241,7 @@ class Run:
         Returns
         -------
         bool
+            Whether the algorithm must stop now.
         """
         reason = self.termination.reason(
             self.iterations, self.evaluations, self._stagnant, time.perf_counter() - self._start, self.best_f
@@ -265,6 +280,8 @@ class Run:
         Returns
         -------
         OptimizeResult
+            The best point and value, the evaluations, iterations, history and the stop
+            reason.
         """
         if not math.isfinite(self.best_f) and self.evaluations == 0:
             raise PlanningError(f"{algorithm} finished without evaluating a point")
@@ -361,6 +378,8 @@ class Optimizer:
         Returns
         -------
         OptimizeResult
+            The best point and value, the evaluations and iterations spent and the stop
+            reason.
         """
         if isinstance(termination, (int, np.integer)) and not isinstance(termination, bool):
             termination = Termination(max_evaluations=int(termination))
@@ -442,6 +461,7 @@ def optimizer(name: str, options: Mapping[str, Any] | None = None, **kwargs: Any
     Returns
     -------
     Optimizer
+        Ready to :meth:`Optimizer.minimize` a problem.
     """
     return OPTIMIZERS[name](options, **kwargs)
 
@@ -481,6 +501,21 @@ def minimize(
     Returns
     -------
     OptimizeResult
+        The best point and its value, the evaluations and iterations spent and the criterion
+        that stopped the run.
+
+    See Also
+    --------
+    optimizer : The algorithm objects (ask/tell) behind this function.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmeda_ctrl as dc
+    >>> result = dc.minimize(lambda x: float(np.sum((x - 1.0) ** 2)), [-5, -5], [5, 5],
+    ...                      max_evaluations=2000, seed=1)
+    >>> result.x_best.round(3).tolist(), result.evaluations, result.stop_reason
+    ([1.0, 1.0], 2000, 'max_evaluations')
     """
     prob = custom_problem(fn, lower, upper, vectorized=vectorized)
     t = from_mapping(Termination, term, where="termination", max_evaluations=max_evaluations)
