@@ -39,6 +39,7 @@ CHOICES = (
     "planning",
     "fmu",
     "model",
+    "codegen",
 )
 
 __all__ = ["HELP", "CHOICES", "add_arguments", "run"]
