@@ -26,7 +26,8 @@ Gain L:
   polynomial is ``(z − e^(−ω_o T))^n`` for any order.  L comes from Ackermann's formula on
   the discrete pair, computed in the scaled coordinates ``z' = D z``, ``D = diag(1, T, …,
   T^(n−1))``, where Φ no longer depends on T (``Φ'_ij = c_(j−i)``), so the observability matrix
-  is well conditioned at any sample period: ``L = D⁻¹ p(Φ') O'⁻¹ e_n``.
+  is well conditioned at any sample period: ``L = D⁻¹ p(Φ') O'⁻¹ e_n``, with ``p(Φ')`` the
+  product of the factors ``Φ' − p_i I`` (accurate at any ω_o T).
 * ``euler`` is the forward-Euler image of the continuous observer, ``L = T β``: error poles
   at ``1 + s_i T`` (``1 − ω_o T``), unstable once ``ω_o T > 2``.
 
@@ -343,21 +344,36 @@ def _continuous_poles(design: ESODesign) -> np.ndarray:
     return design.poles()
 
 
-def _ackermann_scaled(method: str, n: int, period: float, target: np.ndarray) -> np.ndarray:
-    """Predictive gain L by Ackermann in the T-scaled coordinates (see the module text)."""
+def _one_minus_poles(continuous: np.ndarray, period: float, method: str) -> np.ndarray:
+    """``1 − p_i`` of the discrete target poles, without the cancellation of ``1 − fl(p_i)``."""
+    s = np.asarray(continuous, dtype=complex) * float(period)
+    if method == "zoh":
+        return -np.expm1(s)
+    return -s / (1.0 - s / 2.0)  # tustin: 1 − (1 + s/2)/(1 − s/2)
+
+
+def _ackermann_scaled(method: str, n: int, period: float, continuous: np.ndarray) -> np.ndarray:
+    """Predictive gain L by Ackermann in the T-scaled coordinates (see the module text).
+
+    ``p(Φ') = Π (Φ' − p_i I) = Π (N' + (1 − p_i) I)`` with ``N' = Φ' − I`` (strictly upper
+    triangular): the product of factors, not the expanded polynomial, whose O(1) coefficients
+    would cancel down to the O((ω_o T)^n) entries of ``p(Φ')`` (at ω_o T = 2.5e-4 the last
+    gain of an order-4 observer came out 23 % low).
+    """
     c = _toeplitz_coefficients(method, n)
-    Phi_s = np.zeros((n, n))
+    N = np.zeros((n, n))
     for i in range(n):
-        Phi_s[i, i:] = c[: n - i]
+        N[i, i + 1 :] = c[1 : n - i]
+    Phi_s = N + np.eye(n)
     O = np.zeros((n, n))
     row = np.eye(n)[0]
     for k in range(n):
         O[k] = row
         row = row @ Phi_s
-    poly_at = np.zeros((n, n))
-    for a in _target_polynomial(target):  # Horner: p(Φ') = (…(Φ' + a1 I) Φ' + …) + an I
-        poly_at = poly_at @ Phi_s + a * np.eye(n)
-    gain_s = poly_at @ np.linalg.solve(O, np.eye(n)[-1])
+    poly_at = np.eye(n, dtype=complex)
+    for mu in _one_minus_poles(continuous, period, method):
+        poly_at = poly_at @ (N + mu * np.eye(n))
+    gain_s = poly_at.real @ np.linalg.solve(O, np.eye(n)[-1])
     return gain_s / period ** np.arange(n)
 
 
@@ -403,7 +419,7 @@ def discretise_eso(
     if method == "euler":
         gain = T * np.array(eso.linear_zone_beta)
     else:
-        gain = _ackermann_scaled(method, n, T, target)
+        gain = _ackermann_scaled(method, n, T, _continuous_poles(eso))
     if form == "current":
         gain = np.linalg.solve(Phi, gain)
     C = np.zeros((1, n))

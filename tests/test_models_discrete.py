@@ -59,6 +59,54 @@ def test_zoh_poles_at_exp_minus_bandwidth(order, period, w, form):
     assert d.is_stable
 
 
+def _exact_zoh_gain(order, w, period):
+    """Predictive zoh gain by Ackermann in exact rationals (scaled coordinates, the pole's
+    ``1 − e^(−ω_o T)`` taken as the float ``−expm1(−ω_o T)``)."""
+    from fractions import Fraction
+
+    n = order
+    mu = Fraction(-math.expm1(-w * period))
+    phi = [
+        [Fraction(1, math.factorial(j - i)) if j >= i else Fraction(0) for j in range(n)] for i in range(n)
+    ]
+    factor = [[phi[i][j] - (1 - mu if i == j else 0) for j in range(n)] for i in range(n)]
+
+    def mul(a, b):
+        return [[sum(a[i][k] * b[k][j] for k in range(n)) for j in range(n)] for i in range(n)]
+
+    poly = [[Fraction(int(i == j)) for j in range(n)] for i in range(n)]
+    for _ in range(n):
+        poly = mul(poly, factor)
+    rows, row = [], [Fraction(int(j == 0)) for j in range(n)]
+    for _ in range(n):
+        rows.append(row)
+        row = [sum(row[k] * phi[k][j] for k in range(n)) for j in range(n)]
+    aug = [r + [Fraction(int(i == n - 1))] for i, r in enumerate(rows)]  # O' v = e_n
+    for c in range(n):  # Gauss-Jordan (O' is unit lower-triangular-like, nonsingular)
+        piv = next(r for r in range(c, n) if aug[r][c] != 0)
+        aug[c], aug[piv] = aug[piv], aug[c]
+        aug[c] = [v / aug[c][c] for v in aug[c]]
+        for r in range(n):
+            if r != c and aug[r][c] != 0:
+                aug[r] = [a - aug[r][c] * b for a, b in zip(aug[r], aug[c])]
+    v = [aug[i][n] for i in range(n)]
+    gain_s = [sum(poly[i][k] * v[k] for k in range(n)) for i in range(n)]
+    return np.array([float(g) / period**i for i, g in enumerate(gain_s)])
+
+
+@pytest.mark.parametrize("order", [2, 3, 4])
+@pytest.mark.parametrize("period", [1e-6, 1e-5, 1e-3])
+def test_zoh_gain_is_accurate_at_small_bandwidth_times_period(order, period):
+    """The zoh gain equals exact-rational Ackermann to 1e-12 relative per entry, down to
+    ω_o T = 2.5e-5 (the expanded polynomial p(Φ') lost the last gain to cancellation: 23 %
+    at order 4, ω_o T = 2.5e-4); and L → T β as T → 0 (first order in ω_o T)."""
+    w = 25.0
+    design = design_eso(order, B0, bandwidth=w)
+    d = discretise_eso(design, period, "zoh")
+    np.testing.assert_allclose(d.L, _exact_zoh_gain(order, w, period), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(d.L, period * np.array(design.linear_zone_beta), rtol=order * w * period)
+
+
 def test_tustin_and_distinct_poles():
     """Tustin: (1 − ω_oT/2)/(1 + ω_oT/2); explicit gains with distinct poles: zoh poles exp(s_i T)
     by eigenvalues (accurate for simple roots)."""
