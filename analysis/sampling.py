@@ -11,22 +11,54 @@ first-order parts:
   (no hold) — the predictive observer's sample of measurement delay, the method's
   frequency warping.
 
-Their sum predicts the loss to first order in T (the residual is O(T²)).
+Their sum predicts the loss to first order in T (the residual is O(T²)).  The textbook
+``ω_gc T/2`` alone does not: the observer is told the applied input without the hold, and
+its zoh model of the channel already accounts for part of the hold's delay.
+
+:func:`sampling_sweep` analyses the sampled loop over a range of periods per method and
+recommends a period by a stated rule (:data:`RECOMMENDATION_RULE`); :func:`sampling_figure`
+draws the phase margin against T per method.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.models.entry import ModelLoop
 
 from .sampled_loop import SampledLoop, sampled_loop, unit_circle_margins
 
-__all__ = ["ContinuousBlocks", "continuous_blocks", "phase_loss_terms"]
+__all__ = [
+    "ContinuousBlocks",
+    "continuous_blocks",
+    "phase_loss_terms",
+    "SamplingRow",
+    "SamplingSweep",
+    "sampling_sweep",
+    "default_periods",
+    "sampling_figure",
+    "RECOMMENDATION_RULE",
+    "DEFAULT_MAX_PHASE_LOSS_DEG",
+]
+
+#: Default largest phase-margin loss [deg] of a recommended period.
+DEFAULT_MAX_PHASE_LOSS_DEG = 5.0
+
+#: The rule of :func:`sampling_sweep`'s recommendation ({loss}: the allowed loss).
+RECOMMENDATION_RULE = (
+    "the largest swept period T such that at T and at every shorter swept period the sampled loop "
+    "is stable, its phase margin is at most {loss:g} deg below the continuous loop's, and the "
+    "discrete observer's error decays at least half as fast as designed (every pole inside "
+    "|z| = exp(-w_o T / 2))"
+)
 
 
 class ContinuousBlocks:
@@ -160,3 +192,350 @@ def phase_loss_terms(
         "controller_deg": ctrl,
         "predicted_deg": zoh + ctrl,
     }
+
+
+@dataclass(frozen=True)
+class SamplingRow:
+    """One sampled loop of a sweep.
+
+    Attributes
+    ----------
+    method : str
+        Observer discretisation.
+    period : float
+        T [s].
+    omega_o_T : float
+        ω_o T (observer bandwidth times period; NaN for an observer without a bandwidth).
+    stable : bool
+        The sampled loop's verdict is ``"stable"``.
+    phase_margin_deg, gain_margin, gain_crossover_rad_s, delay_margin_s : float
+        Margins of the control channel.
+    phase_loss_deg : float
+        Continuous minus sampled phase margin.
+    min_damping : float
+        Smallest damping of the s-equivalent closed-loop poles.
+    observer_stable, observer_margin : bool
+        Observer poles inside the unit circle / inside ``exp(−ω_o T/2)``.
+    """
+
+    method: str
+    period: float
+    omega_o_T: float
+    stable: bool
+    phase_margin_deg: float
+    gain_margin: float
+    gain_crossover_rad_s: float
+    delay_margin_s: float
+    phase_loss_deg: float
+    min_damping: float
+    observer_stable: bool
+    observer_margin: bool
+
+    def meets(self, max_loss: float) -> bool:
+        """Whether this row satisfies the rule (:data:`RECOMMENDATION_RULE`)."""
+        return bool(
+            self.stable
+            and self.observer_margin
+            and math.isfinite(self.phase_loss_deg)
+            and self.phase_loss_deg <= max_loss
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-dict form (infinite gain margin: null)."""
+        from .stability import gain_margin_json
+
+        return {
+            "method": self.method,
+            "period_s": self.period,
+            "omega_o_T": self.omega_o_T,
+            "stable": self.stable,
+            "phase_margin_deg": self.phase_margin_deg,
+            "gain_margin": gain_margin_json(self.gain_margin),
+            "gain_crossover_rad_s": self.gain_crossover_rad_s,
+            "delay_margin_s": self.delay_margin_s,
+            "phase_loss_deg": self.phase_loss_deg,
+            "min_damping": self.min_damping,
+            "observer_stable": self.observer_stable,
+            "observer_margin": self.observer_margin,
+        }
+
+
+@dataclass(frozen=True)
+class SamplingSweep:
+    """A period sweep of the sampled loop (:func:`sampling_sweep`).
+
+    Attributes
+    ----------
+    name : str
+        The model.
+    form : str
+        Observer form.
+    delay_samples : int
+        Computation delay.
+    periods : tuple of float
+        The swept periods [s], increasing.
+    rows : tuple of SamplingRow
+        One per method and period.
+    continuous_phase_margin_deg, continuous_gain_crossover_rad_s : float
+        The continuous loop's.
+    observer_bandwidth : float
+        ω_o [rad/s] (NaN without a bandwidth design).
+    max_phase_loss_deg : float
+        The rule's allowed loss.
+    """
+
+    name: str
+    form: str
+    delay_samples: int
+    periods: tuple[float, ...]
+    rows: tuple[SamplingRow, ...]
+    continuous_phase_margin_deg: float
+    continuous_gain_crossover_rad_s: float
+    observer_bandwidth: float
+    max_phase_loss_deg: float
+
+    @property
+    def methods(self) -> tuple[str, ...]:
+        """The swept methods, in order."""
+        return tuple(dict.fromkeys(r.method for r in self.rows))
+
+    def method_rows(self, method: str) -> tuple[SamplingRow, ...]:
+        """The rows of one method, by increasing period."""
+        return tuple(r for r in self.rows if r.method == method)
+
+    def _prefix(self, method: str, test: Any) -> SamplingRow | None:
+        last = None
+        for r in self.method_rows(method):
+            if not test(r):
+                break
+            last = r
+        return last
+
+    def largest_stable_omega_o_T(self, method: str) -> float | None:
+        """Largest swept ω_o T with a stable loop at it and at every shorter period (None: none)."""
+        r = self._prefix(method, lambda r: r.stable)
+        return None if r is None else r.omega_o_T
+
+    def recommended_period(self, method: str) -> float | None:
+        """The rule's period for *method* (None: no swept period meets it)."""
+        r = self._prefix(method, lambda r: r.meets(self.max_phase_loss_deg))
+        return None if r is None else r.period
+
+    @property
+    def recommendation(self) -> tuple[str, float] | None:
+        """``(method, period)`` with the longest recommended period (earlier method on ties)."""
+        best = None
+        for m in self.methods:
+            T = self.recommended_period(m)
+            if T is not None and (best is None or best[1] < T):
+                best = (m, T)
+        return best
+
+    @property
+    def rule(self) -> str:
+        """The recommendation rule with this sweep's allowed loss."""
+        return RECOMMENDATION_RULE.format(loss=self.max_phase_loss_deg)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form of ``dmeda analyse sampling``.
+
+        Returns
+        -------
+        dict
+        """
+        per = {}
+        for m in self.methods:
+            T = self.recommended_period(m)
+            per[m] = {
+                "rows": [r.to_dict() for r in self.method_rows(m)],
+                "largest_stable_omega_o_T": self.largest_stable_omega_o_T(m),
+                "recommended_period_s": T,
+                "recommended_rate_hz": None if T is None else 1.0 / T,
+            }
+        rec = self.recommendation
+        return {
+            "model": self.name,
+            "form": self.form,
+            "delay_samples": self.delay_samples,
+            "periods_s": list(self.periods),
+            "continuous": {
+                "phase_margin_deg": self.continuous_phase_margin_deg,
+                "gain_crossover_rad_s": self.continuous_gain_crossover_rad_s,
+                "observer_bandwidth_rad_s": self.observer_bandwidth,
+            },
+            "max_phase_loss_deg": self.max_phase_loss_deg,
+            "rule": self.rule,
+            "methods": per,
+            "recommended": None
+            if rec is None
+            else {
+                "method": rec[0],
+                "period_s": rec[1],
+                "rate_hz": 1.0 / rec[1],
+                "omega_o_T": rec[1] * self.observer_bandwidth,
+            },
+        }
+
+
+def default_periods(ml: ModelLoop, n: int = 13) -> np.ndarray:
+    """*n* log-spaced periods from ω_o T = 0.01 to 3 (the Euler observer's limit is 2).
+
+    Parameters
+    ----------
+    ml : ModelLoop
+        A model closed with ADRC (its ESO has a bandwidth; else ω_c stands in for it).
+    n : int
+        Number of periods.
+
+    Returns
+    -------
+    ndarray
+    """
+    w = _bandwidth(ml)
+    w = w if math.isfinite(w) else 5.0 * float(ml.loop.controller_bandwidth)
+    return np.logspace(math.log10(0.01 / w), math.log10(3.0 / w), int(n))
+
+
+def _bandwidth(ml: ModelLoop) -> float:
+    bw = getattr(getattr(ml.loop, "eso", None), "bandwidth", None)
+    return float(bw) if bw else math.nan
+
+
+def _observer_margin(obs: Any) -> bool:
+    from dmeda_ctrl.models.discrete import schur_stable
+
+    poles = np.asarray(obs.design.poles(), dtype=complex) if obs.design.bandwidth is None else None
+    slowest = -float(obs.design.bandwidth) if poles is None else float(poles.real.max())
+    radius = math.exp(slowest * obs.period / 2.0)
+    return bool(schur_stable(obs.error_matrix() / radius))
+
+
+def sampling_sweep(
+    ml: ModelLoop,
+    periods: Sequence[float] | None = None,
+    methods: Sequence[str] = ("zoh", "tustin", "euler"),
+    form: str = "predictive",
+    delay_samples: int = 0,
+    max_phase_loss_deg: float = DEFAULT_MAX_PHASE_LOSS_DEG,
+) -> SamplingSweep:
+    """Analyse the sampled loop of *ml* at every period and method; recommend a period.
+
+    Parameters
+    ----------
+    ml : ModelLoop
+        A model closed with ADRC.
+    periods : sequence of float, optional
+        Periods [s] (default :func:`default_periods`); sorted increasing.
+    methods : sequence of str
+        Observer discretisations.
+    form : str
+        Observer form.
+    delay_samples : int
+        Computation delay N.
+    max_phase_loss_deg : float
+        The rule's allowed phase-margin loss [deg] (> 0).
+
+    Returns
+    -------
+    SamplingSweep
+
+    Raises
+    ------
+    AnalysisError
+        No periods or methods, a non-positive period or loss, the robot.
+    LimitError
+        More analyses than the ``batch`` limit.
+    """
+    from .model_loop import analyse_model_loop
+    from .sampled_loop import analyse_sampled_loop
+
+    Ts = np.sort(np.asarray(default_periods(ml) if periods is None else periods, dtype=float).ravel())
+    if Ts.size == 0 or not np.all(np.isfinite(Ts) & (Ts > 0)):
+        raise AnalysisError("the periods must be finite and > 0 (at least one)")
+    if not methods:
+        raise AnalysisError("no discretisation method to sweep")
+    if not (math.isfinite(max_phase_loss_deg) and max_phase_loss_deg > 0):
+        raise AnalysisError(f"the allowed phase loss must be > 0, got {max_phase_loss_deg!r}")
+    check_limit("batch", Ts.size * len(methods), f"{Ts.size} periods x {len(methods)} methods")
+    (cont,) = analyse_model_loop(ml).channels[:1]
+    w_o = _bandwidth(ml)
+    rows = []
+    for m in methods:
+        for T in Ts:
+            res = analyse_sampled_loop(ml, float(T), m, form, delay_samples)
+            c = res.channels[0]
+            rows.append(
+                SamplingRow(
+                    method=res.method,
+                    period=res.period,
+                    omega_o_T=w_o * res.period,
+                    stable=res.stable,
+                    phase_margin_deg=c.phase_margin_deg,
+                    gain_margin=c.gain_margin,
+                    gain_crossover_rad_s=c.gain_crossover_rad_s,
+                    delay_margin_s=c.delay_margin_s,
+                    phase_loss_deg=cont.phase_margin_deg - c.phase_margin_deg,
+                    min_damping=res.min_damping,
+                    observer_stable=res.observer_stable,
+                    observer_margin=_observer_margin(_observer_of(ml, res)),
+                )
+            )
+    return SamplingSweep(
+        name=ml.name,
+        form=form,
+        delay_samples=int(delay_samples),
+        periods=tuple(float(t) for t in Ts),
+        rows=tuple(rows),
+        continuous_phase_margin_deg=cont.phase_margin_deg,
+        continuous_gain_crossover_rad_s=cont.gain_crossover_rad_s,
+        observer_bandwidth=w_o,
+        max_phase_loss_deg=float(max_phase_loss_deg),
+    )
+
+
+def _observer_of(ml: ModelLoop, res: Any) -> Any:
+    from dmeda_ctrl.models.discrete import discretise_eso
+
+    return discretise_eso(ml.loop.eso, res.period, res.method, res.form)
+
+
+def sampling_figure(sweep: SamplingSweep) -> Any:
+    """Phase margin against the sample period, one curve per method (for the report).
+
+    Stable sampled loops are filled markers, unstable ones hollow; the continuous phase
+    margin is the dashed line and the recommended period (if any) the dotted one.
+
+    Parameters
+    ----------
+    sweep : SamplingSweep
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7.0, 4.0), layout="constrained")
+    ax = fig.add_subplot(1, 1, 1)
+    for m in sweep.methods:
+        rows = sweep.method_rows(m)
+        T = np.array([r.period for r in rows])
+        pm = np.array([r.phase_margin_deg for r in rows])
+        ok = np.array([r.stable for r in rows]) & np.isfinite(pm)
+        (line,) = ax.plot(T[np.isfinite(pm)], pm[np.isfinite(pm)], label=m)
+        ax.plot(T[ok], pm[ok], "o", color=line.get_color(), ms=4)
+        bad = ~np.array([r.stable for r in rows]) & np.isfinite(pm)
+        ax.plot(T[bad], pm[bad], "o", mfc="none", color=line.get_color(), ms=5)
+    ax.axhline(sweep.continuous_phase_margin_deg, color="k", ls="--", lw=0.8, label="continuous")
+    rec = sweep.recommendation
+    if rec is not None:
+        ax.axvline(rec[1], color="g", ls=":", lw=1.0, label=f"recommended T = {rec[1]:.3g} s ({rec[0]})")
+    ax.set_xscale("log")
+    ax.set_xlabel("sample period T [s]")
+    ax.set_ylabel("phase margin [deg]")
+    ax.set_title(
+        f"{sweep.name}: sampled-loop phase margin ({sweep.form} observer; hollow: unstable)", fontsize=10
+    )
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
