@@ -7,6 +7,10 @@ Sub-commands::
     dmeda analyse kinematic --v-ref V [--omega-ref W] [--kx --ky --ktheta] [--json]
     dmeda analyse loop      [--v-ref V] [--eso paper|recommended|config | --eso-beta1 B1 --eso-beta2 B2
                             | --eso-bandwidth W] [--coordinates acceleration|torque] [--outer-loop] [--json]
+    dmeda analyse loop      --model M --period T [--method zoh|tustin|euler] [--form predictive|current]
+                            [--delay-samples N] [--json]            (the sampled loop)
+    dmeda analyse sampling  --model M [--periods LO:HI:N] [--method ...] [--form ...] [--delay-samples N]
+                            [--max-phase-loss DEG] [--figure FILE] [--json]
 
 ``loop`` and ``observer`` take the shared model options (:mod:`.model_options`):
 ``--model robot`` (the default: the paper's robot; the options above are its options) or
@@ -22,6 +26,7 @@ from typing import Any
 from ..cli import ArgumentParser, add_input_file, emit, finite_float, positive_float
 from ..errors import AnalysisError
 from . import config_from_args
+from .analyse_sampled import add_sampled_arguments, add_sampling_parser, check_sampled_arguments
 from .model_options import (
     RobotOption,
     add_model_arguments,
@@ -68,6 +73,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _add_observer_parser(sub)
     _add_kinematic_parser(sub)
     _add_loop_parser(sub)
+    add_sampling_parser(sub, _common, add_model_arguments)
 
 
 def _add_observer_parser(sub: Any) -> None:
@@ -187,6 +193,7 @@ def _add_loop_parser(sub: Any) -> None:
     )
     _common(p)
     add_model_arguments(p)
+    add_sampled_arguments(p)
     p.set_defaults(_analysis=_loop)
 
 
@@ -337,6 +344,11 @@ def _loop(args: argparse.Namespace, config: Any) -> None:
     from ..analysis.report import eso_choice
 
     check_robot_options(args)
+    if check_sampled_arguments(args, is_robot_args(args)):
+        from .analyse_sampled import sampled_loop
+
+        sampled_loop(args, model_from_args(args))
+        return
     ml = model_from_args(args)
     if not ml.is_robot:
         from .analyse_model import model_loop
