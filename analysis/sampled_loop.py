@@ -385,8 +385,12 @@ def _channel(name: str, sl: SampledLoop, omega: np.ndarray) -> ChannelLoop:
 
 
 def _s_plane(z: np.ndarray, period: float) -> np.ndarray:
+    z = np.asarray(z, dtype=complex)
+    out = np.empty(z.shape, dtype=complex)
     with np.errstate(divide="ignore"):
-        return np.log(z.astype(complex)) / period
+        out.real = np.log(np.abs(z)) / period  # -inf at z = 0, without a NaN imaginary part
+    out.imag = np.angle(z) / period
+    return out
 
 
 def _pole_text(z: complex, s: complex) -> str:
