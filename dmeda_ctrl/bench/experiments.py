@@ -11,7 +11,7 @@ from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.io import check_output_directory, output_directory
 from dmeda_ctrl.registry import Registry
 
-from . import exp_codegen, exp_control, exp_planning, model_loop
+from . import exp_codegen, exp_control, exp_planning, exp_sampling, model_loop
 from .report import write_report
 from .results import BenchContext, ExperimentResult, Table
 from .runner import Executor
@@ -112,6 +112,7 @@ EXPERIMENTS.register("planning", exp_planning.planning, help="planning benchmark
 EXPERIMENTS.register("fmu", exp_planning.fmu, help="FMU co-simulation benchmark")
 EXPERIMENTS.register("model", model_loop.model, help="analyse loop --model: accuracy targets")
 EXPERIMENTS.register("codegen", exp_codegen.codegen, help="discrete ESO poles and generated C speed")
+EXPERIMENTS.register("sampling", exp_sampling.sampling, help="analyse loop --period: sampled-data targets")
 ALL = tuple(EXPERIMENTS)
 
 

@@ -40,6 +40,7 @@ CHOICES = (
     "fmu",
     "model",
     "codegen",
+    "sampling",
 )
 
 __all__ = ["HELP", "CHOICES", "add_arguments", "run"]
