@@ -89,7 +89,17 @@ class ContinuousBlocks:
         self.Azp, self.Azz, self.Bz, self.Cz = A[nx:, :nx], A[nx:, nx:], B[nx:], C[:, nx:]
 
     def plant_state(self, omega: np.ndarray) -> np.ndarray:
-        """``x_p(jω)`` (K, nx, 1)."""
+        """The plant's state response ``x_p(jω)``.
+
+        Parameters
+        ----------
+        omega : ndarray
+            Frequencies [rad/s] (K).
+
+        Returns
+        -------
+        ndarray (K, nx, 1)
+        """
         w = np.asarray(omega, dtype=float).ravel()
         n = self.Ap.shape[0]
         return np.linalg.solve(
@@ -232,7 +242,17 @@ class SamplingRow:
     observer_margin: bool
 
     def meets(self, max_loss: float) -> bool:
-        """Whether this row satisfies the rule (:data:`RECOMMENDATION_RULE`)."""
+        """Whether this row satisfies the rule (:data:`RECOMMENDATION_RULE`).
+
+        Parameters
+        ----------
+        max_loss : float
+            Allowed phase-margin loss [deg].
+
+        Returns
+        -------
+        bool
+        """
         return bool(
             self.stable
             and self.observer_margin
@@ -241,7 +261,12 @@ class SamplingRow:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form (infinite gain margin: null)."""
+        """Plain-dict form (infinite gain margin: null).
+
+        Returns
+        -------
+        dict
+        """
         from .stability import gain_margin_json
 
         return {
@@ -300,7 +325,16 @@ class SamplingSweep:
         return tuple(dict.fromkeys(r.method for r in self.rows))
 
     def method_rows(self, method: str) -> tuple[SamplingRow, ...]:
-        """The rows of one method, by increasing period."""
+        """The rows of one method, by increasing period.
+
+        Parameters
+        ----------
+        method : str
+
+        Returns
+        -------
+        tuple of SamplingRow
+        """
         return tuple(r for r in self.rows if r.method == method)
 
     def _prefix(self, method: str, test: Any) -> SamplingRow | None:
@@ -312,12 +346,32 @@ class SamplingSweep:
         return last
 
     def largest_stable_omega_o_T(self, method: str) -> float | None:
-        """Largest swept ω_o T with a stable loop at it and at every shorter period (None: none)."""
+        """Largest swept ω_o T with a stable loop at it and at every shorter period.
+
+        Parameters
+        ----------
+        method : str
+
+        Returns
+        -------
+        float or None
+            None when the shortest period is already unstable.
+        """
         r = self._prefix(method, lambda r: r.stable)
         return None if r is None else r.omega_o_T
 
     def recommended_period(self, method: str) -> float | None:
-        """The rule's period for *method* (None: no swept period meets it)."""
+        """The rule's period for *method*.
+
+        Parameters
+        ----------
+        method : str
+
+        Returns
+        -------
+        float or None
+            None when no swept period meets it.
+        """
         r = self._prefix(method, lambda r: r.meets(self.max_phase_loss_deg))
         return None if r is None else r.period
 
