@@ -12,6 +12,7 @@ import pytest
 from dmeda_ctrl.cli import main
 
 MODEL = Path(__file__).resolve().parent / "fixtures" / "codegen" / "msd_model.py"
+PLANTS = Path(__file__).resolve().parent / "fixtures" / "models" / "plants.py"
 
 
 def test_writes_verified_code_and_json(cli, tmp_path):
@@ -54,18 +55,38 @@ def test_the_robot_by_default(tmp_path, capsys):
     assert "LDLIBS = -lm" in (out / "Makefile").read_text()
 
 
+def test_a_model_closed_by_the_shared_options(tmp_path, capsys):
+    """--model FILE.py:FUNC returning a model, closed by --output/--b0/--controller-bandwidth (the
+    shared loader), gives the same C as the same loop returned by the file."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    closed = ["--model", f"{PLANTS}:msd", "--output", "pos", "--b0", "1", "--controller-bandwidth", "2"]
+    assert main(["codegen", "--period", "1e-3", "--out", str(a), *closed]) == 0
+    assert main(["codegen", "--period", "1e-3", "--out", str(b), "--model", f"{PLANTS}:msd_loop"]) == 0
+    capsys.readouterr()
+    assert (a / "ctrl.c").read_text() == (b / "ctrl.c").read_text()
+    assert (
+        main(["codegen", "--period", "1e-2", "--out", str(tmp_path / "c"), "--model", "cartpole", "--json"])
+        == 0
+    )
+    assert json.loads(capsys.readouterr().out)["nu"] == 1
+
+
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
-        (["--model", "nowhere.py:msd_loop"], "is not an existing .py file"),
-        (["--model", f"{MODEL}"], "--model must be FILE.py:FUNC"),
+        # the shared model loader's messages (dmeda_ctrl.commands.model_options), as every command's
+        (["--model", "nowhere.py:msd_loop"], "--model file 'nowhere.py' does not exist"),
+        (["--model", f"{MODEL}"], "is neither a built-in (robot, cartpole) nor FILE.py:FUNC"),
         (["--model", f"{MODEL}:missing"], "no function 'missing'"),
-        (["--model", f"{MODEL}:not_a_loop"], "must return an ADRCLoop, got int"),
+        (["--model", f"{MODEL}:not_a_loop"], "must return a model with ode() and layouts"),
+        (["--model", str(PLANTS) + ":p_controlled_msd"], "discretise needs an ADRCLoop, got PLoop"),
+        (["--model", "cartpol"], "did you mean 'cartpole'?"),
         (["--model", f"{MODEL}:msd_loop", "--u-min", "3", "--u-max", "1"], "must be below u_max"),
         (["--model", f"{MODEL}:msd_loop", "--prefix", "9x"], "prefix must be a C identifier"),
         (["--model", f"{MODEL}:msd_loop", "--method", "euler", "--period", "0.12"], "observer is unstable"),
         (["--model", f"{MODEL}:msd_loop", "--torque-limit", "3"], "--torque-limit is for the robot"),
         (["--u-max", "3"], "--u-max needs --model"),
+        (["--model", "robot", "--u-max", "3"], "--u-max needs --model"),
     ],
 )
 def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, extra, message):

@@ -2,14 +2,17 @@
 
 ::
 
-    dmeda codegen [--model FILE.py:FUNC] --period T [--method zoh|tustin|euler]
+    dmeda codegen [--model NAME|FILE.py:FUNC] --period T [--method zoh|tustin|euler]
                   [--form predictive|current] [--precision double|float] [--prefix ctrl]
                   [--u-min A] [--u-max B] [--rate-limit R] [--no-anti-windup]
                   [--torque-limit NM] [--delay-samples N] [--verify] --out DIR [--force] [--json]
 
-FUNC (called without arguments) returns an :class:`~dmeda_ctrl.models.adrc.ADRCLoop`
-(limits: ``--u-min``, ``--u-max``, ``--rate-limit``, ``--no-anti-windup``).  Without
-``--model`` the robot's DME-DA controller of the configuration (``--config``) is generated
+``--model`` and the options closing a model (``--set``, ``--output``, ``--b0``,
+``--controller-bandwidth`` …) are the shared ones (:mod:`.model_options`): a built-in such as
+``cartpole``, or FUNC (called without arguments) returning an
+:class:`~dmeda_ctrl.models.adrc.ADRCLoop` or a model closed here with ADRC (limits:
+``--u-min``, ``--u-max``, ``--rate-limit``, ``--no-anti-windup``).  With ``--model robot`` (the
+default) the robot's DME-DA controller of the configuration (``--config``) is generated
 (:func:`~dmeda_ctrl.models.discrete_robot.discretise_dme_da`; limit: ``--torque-limit``).
 DIR receives ``<prefix>.c``, ``<prefix>.h``, ``README.md`` and ``Makefile``, written as a
 whole (a new or empty folder, or earlier dmeda output with ``--force``).  ``--verify``
@@ -22,18 +25,17 @@ refused (exit 2).
 from __future__ import annotations
 
 import argparse
-import runpy
 import tempfile
-from pathlib import Path
 from typing import Any
 
 from ..cli import add_output_folder, emit, finite_float, nonnegative_int, positive_float
 from ..errors import CodegenError, ConfigError, ModelError
 from ..io import check_output_directory
+from .model_options import add_model_arguments, is_robot_args, model_from_args
 
-HELP = "generate verified C99 code of a discrete controller (the robot's DME-DA, or --model FILE.py:FUNC)"
+HELP = "generate verified C99 code of a discrete controller (the robot's DME-DA, or any --model)"
 
-__all__ = ["HELP", "add_arguments", "run", "load_loop"]
+__all__ = ["HELP", "add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -44,12 +46,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser : argparse.ArgumentParser
         The subcommand's parser.
     """
-    parser.add_argument(
-        "--model",
-        default=None,
-        metavar="FILE.py:FUNC",
-        help="a function returning an ADRCLoop (default: the robot's DME-DA controller)",
-    )
     parser.add_argument("--period", required=True, type=positive_float, metavar="T", help="sample period [s]")
     parser.add_argument("--method", choices=("zoh", "tustin", "euler"), default="zoh", help="default zoh")
     parser.add_argument(
@@ -69,7 +65,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=positive_float,
         default=None,
         metavar="NM",
-        help="robot (no --model): clip the wheel torques to +-NM",
+        help="robot (--model robot, the default): clip the wheel torques to +-NM",
     )
     parser.add_argument(
         "--delay-samples", type=nonnegative_int, default=0, metavar="N", help="computation delay [samples]"
@@ -84,48 +80,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_output_folder(parser, "output folder: new or empty (or earlier dmeda output with --force)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-
-
-def load_loop(reference: str) -> Any:
-    """Run ``FILE.py:FUNC`` and return its ADRCLoop (the command's own small loader).
-
-    Parameters
-    ----------
-    reference : str
-        ``path/to/file.py:function``.
-
-    Returns
-    -------
-    ADRCLoop
-
-    Raises
-    ------
-    ModelError
-        Malformed reference, missing file or function, the function failed or returned
-        something else.
-    """
-    from ..models.adrc import ADRCLoop  # deferred: the parser is built without the models
-
-    path_text, sep, func = str(reference).rpartition(":")
-    if not sep or not path_text or not func.isidentifier():
-        raise ModelError(f"--model must be FILE.py:FUNC, got {reference!r}")
-    path = Path(path_text)
-    if path.suffix != ".py" or not path.is_file():
-        raise ModelError(f"--model file {path_text!r} is not an existing .py file")
-    try:
-        namespace = runpy.run_path(str(path), run_name="dmeda_user_model")
-    except Exception as exc:
-        raise ModelError(f"--model {path.name} failed: {type(exc).__name__}: {exc}") from exc
-    fn = namespace.get(func)
-    if not callable(fn):
-        raise ModelError(f"--model {path.name}: no function {func!r}")
-    try:
-        loop = fn()
-    except Exception as exc:
-        raise ModelError(f"--model {path.name}:{func}() failed: {type(exc).__name__}: {exc}") from exc
-    if not isinstance(loop, ADRCLoop):
-        raise ModelError(f"--model {path.name}:{func}() must return an ADRCLoop, got {type(loop).__name__}")
-    return loop
+    add_model_arguments(parser)
 
 
 def _text(payload: dict[str, Any]) -> str:
@@ -151,7 +106,7 @@ def _controller(args: argparse.Namespace) -> Any:
     from ..models.discrete_robot import discretise_dme_da
     from . import config_from_args
 
-    if args.model is None:
+    if is_robot_args(args):
         given = [
             f
             for f, v in (("--u-min", args.u_min), ("--u-max", args.u_max), ("--rate-limit", args.rate_limit))
@@ -170,9 +125,11 @@ def _controller(args: argparse.Namespace) -> Any:
             delay_samples=args.delay_samples,
         )
     if args.torque_limit is not None:
-        raise ConfigError("--torque-limit is for the robot (no --model); use --u-min/--u-max with --model")
+        raise ConfigError(
+            "--torque-limit is for the robot (--model robot); use --u-min/--u-max with another --model"
+        )
     return discretise(
-        load_loop(args.model),
+        model_from_args(args).loop,
         args.period,
         args.method,
         args.form,
