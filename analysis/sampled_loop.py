@@ -202,11 +202,12 @@ def _plant(ml: ModelLoop) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     loop = ml.loop
     plant = loop.states.group("plant")
     nx = plant.size
-    u_c0 = float(np.asarray(loop.cut(ml.x0, 0.0, ml.u0, ml.p0)[1]).ravel()[0])
+    x0 = np.asarray(ml.x0, dtype=float)
+    u_c0 = float(np.asarray(loop.cut(x0, 0.0, ml.u0, ml.p0)[1]).ravel()[0])
     x, up = ca.SX.sym("x", nx), ca.SX.sym("u_p")
-    xdot = loop.cut(ca.vertcat(x, ml.x0[nx:]), up, ml.u0, ml.p0)[0][:nx]
+    xdot = loop.cut(ca.vertcat(x, x0[nx:]), up, ml.u0, ml.p0)[0][:nx]
     jac = ca.Function("plant_jac", [x, up], [ca.jacobian(xdot, x), ca.jacobian(xdot, up)])
-    A, B = (np.asarray(m, dtype=float) for m in jac(ml.x0[:nx], u_c0))
+    A, B = (np.asarray(m, dtype=float) for m in jac(x0[:nx], u_c0))
     C = np.zeros((1, nx))
     C[0, plant.index(loop.output)] = 1.0
     return A, B, C
@@ -422,11 +423,11 @@ def _verdict(A: np.ndarray, names: tuple[str, ...], period: float) -> tuple[str,
         )
     scale = max(1.0, float(np.abs(A).max(initial=0.0)))
     parts = []
-    for k in np.flatnonzero((sigma > -tol) & (ev.imag >= -1e-12)):
-        j = int(np.argmax(np.abs(vecs[:, k])))
+    for i in np.flatnonzero((sigma > -tol) & (ev.imag >= -1e-12)):
+        j = int(np.argmax(np.abs(vecs[:, i])))
         col = np.abs(np.delete(A[:, j], j)).max(initial=0.0)
         free = " (not fed back)" if col <= 1e-12 * scale else ""
-        parts.append(f"pole {_pole_text(ev[k], s[k])} from {names[j]}{free}")
+        parts.append(f"pole {_pole_text(ev[i], s[i])} from {names[j]}{free}")
     label = "marginally stable" if verdict == "marginal" else "unstable"
     return verdict, f"{label}: " + "; ".join(parts), ev
 

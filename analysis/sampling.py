@@ -84,7 +84,7 @@ class ContinuousBlocks:
         jac = ca.Function(
             "cut_jac", [x, up], [ca.jacobian(xdot, x), ca.jacobian(xdot, up), ca.jacobian(u_c, x)]
         )
-        A, B, C = (np.asarray(m, dtype=float) for m in jac(ml.x0, u_c0))
+        A, B, C = (np.asarray(m, dtype=float) for m in jac(np.asarray(ml.x0, dtype=float), u_c0))
         self.Ap, self.Bp, self.Cp = sl.Ap, sl.Bp, sl.Cp
         self.Azp, self.Azz, self.Bz, self.Cz = A[nx:, :nx], A[nx:, nx:], B[nx:], C[:, nx:]
 
