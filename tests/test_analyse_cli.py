@@ -285,3 +285,23 @@ def test_sampled_bad_input_exits_2(args, match, capsys, tmp_path, monkeypatch):
     out, err = capsys.readouterr()
     assert match in err and err.count("\n") == 1
     assert out == "" and not any(tmp_path.iterdir())
+
+
+def test_deployment_page_analysis_commands_run_and_print_what_it_shows(capsys, tmp_path, monkeypatch):
+    """docs/deployment.rst: every ``$ dmeda analyse`` command of a console block exits 0 and
+    prints the lines the page shows under it."""
+    import shlex
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    blocks = _console_blocks((root / "docs" / "deployment.rst").read_text(encoding="utf-8"))
+    blocks = [b for b in blocks if b[0] and all(c.startswith("$ dmeda analyse ") for c in b[0])]
+    assert len(blocks) >= 2
+    monkeypatch.chdir(tmp_path)
+    for commands, expected in blocks:
+        printed = []
+        for command in commands:
+            assert main(shlex.split(command[2:])[1:]) == 0, command
+            printed.append(capsys.readouterr().out)
+        for line in expected:
+            assert line in "".join(printed), line
