@@ -2,12 +2,13 @@
 Table 2, each with the paper's own number beside ours (see README, "Reproducing the paper").
 
 * :mod:`.experiments` — :data:`~.experiments.EXPERIMENTS` (table1, fig7 … fig11, table2, speed,
-  planning, fmu, codegen) and :func:`~.experiments.run_bench` (runs them, writes the report folder
+  planning, fmu, model, codegen, sampling) and :func:`~.experiments.run_bench` (runs them, writes the report folder
   atomically);
 * :mod:`.control`, :mod:`.planning` — the picklable task functions (one simulation / one
   planning repeat);
 * :mod:`.exp_control`, :mod:`.exp_planning` — experiments: tasks -> tables, figures, notes;
 * :mod:`.exp_codegen` — discrete ESO pole placement and the generated C step's speed;
+* :mod:`.exp_sampling` — the sampled-data analysis against the continuous loop (T → 0, first order);
 * :mod:`.tuning` — the offline tuning script of the baseline controllers' gains;
 * :mod:`.runner` — seeds (``SeedSequence.spawn``) and executors (serial, process pool, dask);
 * :mod:`.results`, :mod:`.report`, :mod:`.figures` — containers/statistics, CSV/Markdown/HTML,
