@@ -239,7 +239,10 @@ def model_functions(spec: ModelSpec) -> tuple[ca.Function, ca.Function, ca.Funct
     names = ["t", "x", "u", "p"]
     ev = ca.Function("dmeda_eval", [t, x, u, p], [xdot, y], names, ["xdot", "y"])
     h = sym.sym("h")
-    x_next = rk4_expr(lambda xx, tt: f(tt, xx, u, p)[0], x, t, h)
+    if spec.discrete_step is not None:  # one period per call (dmeda_core.h checks the step)
+        x_next = spec.discrete_step(x, u, p)
+    else:
+        x_next = rk4_expr(lambda xx, tt: f(tt, xx, u, p)[0], x, t, h)
     step = ca.Function("dmeda_step", [t, x, u, p, h], [x_next], [*names, "h"], ["x_next"])
     dx, du, dp = sym.sym("dx", x.numel()), sym.sym("du", u.numel()), sym.sym("dp", p.numel())
     known, seed = ca.vertcat(x, u, p), ca.vertcat(dx, du, dp)
@@ -292,6 +295,7 @@ def _model_header(
             "#define VR_Y0 (VR_P0 + NP)",
             "#define NV (VR_Y0 + NY)",
             f"#define DMEDA_FIXED_STEP {fixed_step!r}",
+            f"#define DMEDA_DISCRETE {int(spec.discrete_step is not None)}",
             f"#define DMEDA_SZ_ARG {sz_arg}",
             f"#define DMEDA_SZ_RES {sz_res}",
             f"#define DMEDA_SZ_IW {sz_iw}",
@@ -456,6 +460,8 @@ def export_spec(
     target = Path(path)
     if target.suffix.lower() != ".fmu":
         raise FMUInputError(f"FMU file name must end in .fmu, got {target.name!r}")
+    if spec.discrete_step is not None and iface != "cs":
+        raise FMUInputError("a discrete-time model is exported as a Co-Simulation FMU (interface 'cs')")
     token = instantiation_token(spec, major, iface, step)
     problems = _pack(spec, target, major, iface, token, step, include_sources, validate)
     return ExportResult(

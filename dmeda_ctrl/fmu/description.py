@@ -71,6 +71,8 @@ def instantiation_token(spec: ModelSpec, fmi: int, interface: str, fixed_step: f
     for v in spec.variables():
         h.update(f"{v.name}={v.start!r}[{v.unit}];".encode())
     h.update(spec.function.serialize().encode())
+    if spec.discrete_step is not None:
+        h.update(spec.discrete_step.serialize().encode())
     return "{" + str(uuid.UUID(bytes=h.digest()[:16])) + "}"
 
 

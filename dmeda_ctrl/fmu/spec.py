@@ -104,6 +104,11 @@ class ModelSpec:
         ``eval(t, x, u, p) -> (xdot, y)``.
     stop_time, start_time : float
         Default experiment stop and start time [s].
+    discrete_step : casadi.Function, optional
+        ``step(x, u, p) -> x_next``: a discrete-time model (a sampled controller).  Its FMU is
+        Co-Simulation only, the states change once per period (the export's ``fixed_step``)
+        by this map with the inputs held, ``function`` gives the outputs (its ``xdot`` is 0),
+        and a communication step must be a whole number of periods.
 
     Raises
     ------
@@ -121,6 +126,7 @@ class ModelSpec:
     function: ca.Function
     stop_time: float = 10.0
     start_time: float = 0.0
+    discrete_step: ca.Function | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.identifier, str) or not NAME_PATTERN.match(self.identifier):
@@ -146,6 +152,17 @@ class ModelSpec:
         if f.n_out() != 2 or f.numel_out(0) != len(self.states) or f.numel_out(1) != len(self.outputs):
             raise FMUInputError(
                 f"model function must return (xdot[{len(self.states)}], y[{len(self.outputs)}])"
+            )
+        d = self.discrete_step
+        if d is not None and (
+            not isinstance(d, ca.Function)
+            or d.n_in() != 3
+            or [d.numel_in(i) for i in range(3)] != want[1:]
+            or d.n_out() != 1
+            or d.numel_out(0) != len(self.states)
+        ):
+            raise FMUInputError(
+                f"discrete_step must be a Function (x[{want[1]}], u[{want[2]}], p[{want[3]}]) -> x_next[{want[1]}]"
             )
 
     def variables(self) -> tuple[FMUVariable, ...]:

@@ -99,6 +99,15 @@ static int dmeda_advance(dmeda_instance* m, double h_total) {
   nsub = (int)ceil(h_total / DMEDA_FIXED_STEP - 1e-9);
   if (nsub < 1) nsub = 1;
   h = h_total / nsub;
+#if defined(DMEDA_DISCRETE) && DMEDA_DISCRETE
+  /* a discrete-time model: one state update per period, the inputs held */
+  if (fabs(h_total - nsub * DMEDA_FIXED_STEP) > 1e-9 * DMEDA_FIXED_STEP) {
+    dmeda_logf(m, 3, "communication step %g is not a whole number of periods (%g)", h_total,
+               DMEDA_FIXED_STEP);
+    return -1;
+  }
+  h = DMEDA_FIXED_STEP;
+#endif
   for (k = 0; k < nsub; ++k) {
     tk = t0 + k * h;
     m->arg[0] = &tk;
