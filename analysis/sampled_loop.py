@@ -21,7 +21,7 @@ when ω T ≪ 1 (at T = 1e-5 s it returns a phase margin of 0.0006° for the car
 so the margins are python-control's on the exact bilinear image of L (``w = (2/T)(z − 1)/(z + 1)``
 maps the unit circle onto the imaginary axis, ``L_w(jν) = L(e^(jωT))`` with
 ``ν = (2/T) tan(ωT/2)``: gains and phases are the same, the frequencies are mapped back).
-:func:`unit_circle_margins` evaluates ``L(e^(jωT))`` directly from the plant and controller
+:func:`~.sampled_margins.unit_circle_margins` evaluates ``L(e^(jωT))`` directly from the plant and controller
 blocks (no python-control, no bilinear map) and finds the crossovers by root finding: the
 independent check (they agree to 1e-9).
 
@@ -39,80 +39,22 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
-from scipy.optimize import brentq
 
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.models.entry import ModelLoop
 
 from .loops import ChannelLoop, _crossing_bandwidth, _reduce, peak_gain, rhp_pole_count
-from .stability import MARGIN_EPSW, finite_gain_margin
+from .sampled_margins import discrete_margins, w_plane, zoh_matrices
 
 __all__ = [
     "SampledLoop",
     "SampledLoopAnalysis",
     "sampled_loop",
     "analyse_sampled_loop",
-    "unit_circle_margins",
-    "zoh_matrices",
-    "w_plane",
 ]
 
 #: A pole counts as on the unit circle when ``|ln|z|/T|`` is below this times ``max(1, max|s|)``.
 _POLE_TOL = 1e-9
-
-
-def zoh_matrices(A: Any, B: Any, period: float) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-order-hold discretisation ``Φ = e^(AT)``, ``Γ = ∫_0^T e^(As) ds B`` (one expm).
-
-    Parameters
-    ----------
-    A, B : array_like
-        Continuous state and input matrices.
-    period : float
-        T [s].
-
-    Returns
-    -------
-    (ndarray, ndarray)
-    """
-    A, B = np.atleast_2d(np.asarray(A, dtype=float)), np.atleast_2d(np.asarray(B, dtype=float))
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = A * period, B * period
-    E = scipy.linalg.expm(M)
-    return E[:n, :n], E[:n, n:]
-
-
-def w_plane(L: Any) -> Any:
-    """The continuous system ``L_w`` with ``L_w(jν) = L(e^(jωT))``, ``ν = (2/T) tan(ωT/2)``.
-
-    Parameters
-    ----------
-    L : control.StateSpace
-        Discrete (``dt = T > 0``), without a pole at z = −1.
-
-    Returns
-    -------
-    control.StateSpace
-        ``A_w = α(I − 2M)``, ``B_w = M B``, ``C_w = 2α C M``, ``D_w = D − C M B`` with
-        ``M = (I + A)⁻¹``, ``α = 2/T``.
-
-    Raises
-    ------
-    AnalysisError
-        A pole at z = −1 (the bilinear image is at infinity).
-    """
-    import control
-
-    T = float(L.dt)
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (L.A, L.B, L.C, L.D))
-    n, a = A.shape[0], 2.0 / T
-    I = np.eye(n)
-    if np.linalg.cond(I + A) > 1e12:
-        raise AnalysisError("the sampled loop has a pole at z = -1 (Nyquist): no margins")
-    M = np.linalg.inv(I + A)
-    return control.ss(a * (I - 2.0 * M), M @ B, 2.0 * a * C @ M, D - C @ M @ B)
 
 
 @dataclass(frozen=True, eq=False)
@@ -274,68 +216,6 @@ def sampled_loop(
     )
 
 
-def _pc_margins(L: Any) -> tuple[float, float, float, float, float]:
-    """python-control's margins of discrete *L* on its bilinear image: gm, pm, ω_pc, ω_gc, delay margin."""
-    import control
-
-    T = float(L.dt)
-    Lw = w_plane(L)
-    epsw = 2.0 / T * math.tan(min(MARGIN_EPSW * T / 2.0, 1.5))
-
-    def unwarp(nu: Any) -> np.ndarray:
-        return 2.0 / T * np.arctan(np.asarray(nu, dtype=float) * T / 2.0)
-
-    gm, pm, _sm, wpc, wgc, _ = control.stability_margins(Lw, epsw=epsw)
-    _g, pms, _s, _w, wgcs, _ = control.stability_margins(Lw, epsw=epsw, returnall=True)
-    delay = math.inf
-    for p, w in zip(np.atleast_1d(pms), unwarp(np.atleast_1d(wgcs))):
-        if np.isfinite(p) and np.isfinite(w) and w > 0:
-            delay = min(delay, math.radians(p % 360.0) / w)
-    gm = finite_gain_margin(gm)
-    wpc = math.nan if math.isinf(gm) else float(unwarp(wpc))
-    return gm, float(pm), wpc, float(unwarp(wgc)) if np.isfinite(wgc) else math.nan, float(delay)
-
-
-def unit_circle_margins(
-    response: Callable[[np.ndarray], np.ndarray], period: float, n: int = 20000
-) -> tuple[float, float]:
-    """Phase margin [deg] and gain crossover [rad/s] from a frequency response, by root finding.
-
-    The independent check of the margins: ``|L(e^(jωT))| = 1`` bracketed on a log grid from
-    :data:`~.stability.MARGIN_EPSW` to π/T and solved by Brent's method; the phase margin is
-    python-control's definition (``arg L mod 360 − 180``, the crossover of smallest |PM|).
-
-    Parameters
-    ----------
-    response : callable
-        ``response(omega) -> L`` (e.g. :meth:`SampledLoop.response`).
-    period : float
-        T [s].
-    n : int
-        Grid points.
-
-    Returns
-    -------
-    (float, float)
-        ``(inf, nan)`` without a gain crossover.
-    """
-    hi = math.pi / period
-    grid = np.logspace(math.log10(MARGIN_EPSW), math.log10(hi), n)
-    grid[-1] = hi
-
-    def mod(w: float) -> float:
-        return float(abs(response(np.array([w]))[0]) - 1.0)
-
-    f = np.abs(response(grid)) - 1.0
-    best = (math.inf, math.nan)
-    for i in np.flatnonzero(np.sign(f[:-1]) != np.sign(f[1:])):
-        w = brentq(mod, grid[i], grid[i + 1], xtol=1e-14 * grid[i], rtol=4 * np.finfo(float).eps)
-        pm = float(np.remainder(np.angle(response(np.array([w]))[0], deg=True), 360.0) - 180.0)
-        if abs(pm) < abs(best[0]):
-            best = (pm, float(w))
-    return best
-
-
 def _channel(name: str, sl: SampledLoop, omega: np.ndarray) -> ChannelLoop:
     import control
 
@@ -347,7 +227,7 @@ def _channel(name: str, sl: SampledLoop, omega: np.ndarray) -> ChannelLoop:
     )
     S = control.feedback(control.ss([], [], [], [[1.0]], dt=T), L)
     Tc = control.feedback(L, 1)
-    gm, pm, wpc, wgc, delay = _pc_margins(L)
+    gm, pm, wpc, wgc, delay = discrete_margins(L)
 
     def on_circle(sys: Any) -> Callable[[np.ndarray], np.ndarray]:
         from .frequency import evaluate

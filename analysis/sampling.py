@@ -34,7 +34,8 @@ from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.models.entry import ModelLoop
 
-from .sampled_loop import SampledLoop, sampled_loop, unit_circle_margins
+from .sampled_loop import SampledLoop, sampled_loop
+from .sampled_margins import unit_circle_margins
 
 __all__ = [
     "ContinuousBlocks",
@@ -161,7 +162,7 @@ def phase_loss_terms(
 ) -> dict[str, Any]:
     """Phase-margin loss of the sampled loop and its first-order parts (see the module text).
 
-    Every margin here comes from :func:`~.sampled_loop.unit_circle_margins` (root finding on
+    Every margin here comes from :func:`~.sampled_margins.unit_circle_margins` (root finding on
     the frequency response, up to π/T).
 
     Parameters

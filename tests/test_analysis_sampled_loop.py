@@ -12,13 +12,8 @@ import pytest
 from conftest import FIXTURES
 
 from dmeda_ctrl.analysis.model_loop import analyse_model_loop
-from dmeda_ctrl.analysis.sampled_loop import (
-    analyse_sampled_loop,
-    sampled_loop,
-    unit_circle_margins,
-    w_plane,
-    zoh_matrices,
-)
+from dmeda_ctrl.analysis.sampled_loop import analyse_sampled_loop, sampled_loop
+from dmeda_ctrl.analysis.sampled_margins import unit_circle_margins, w_plane, zoh_matrices
 from dmeda_ctrl.analysis.sampling import phase_loss_terms
 from dmeda_ctrl.errors import AnalysisError, ModelError
 from dmeda_ctrl.models.entry import resolve_model

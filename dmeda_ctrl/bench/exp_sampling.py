@@ -48,7 +48,8 @@ def _motor() -> Path:
 
 def _case(name: str) -> dict[str, Any]:
     from dmeda_ctrl.analysis.model_loop import analyse_model_loop
-    from dmeda_ctrl.analysis.sampled_loop import analyse_sampled_loop, sampled_loop, unit_circle_margins
+    from dmeda_ctrl.analysis.sampled_loop import analyse_sampled_loop, sampled_loop
+    from dmeda_ctrl.analysis.sampled_margins import unit_circle_margins
     from dmeda_ctrl.analysis.sampling import phase_loss_terms
     from dmeda_ctrl.models.entry import resolve_model
     from dmeda_ctrl.models.user_model import ControllerSpec
