@@ -88,9 +88,10 @@ def discrete_margins(L: Any) -> tuple[float, float, float, float, float]:
     Returns
     -------
     (float, float, float, float, float)
-        Gain margin (inf above :data:`~.stability.GAIN_MARGIN_INFINITE`), phase margin [deg],
-        phase and gain crossovers [rad/s] (NaN if absent) and the delay margin [s] (the
-        minimum of PM/ω over every gain crossover).
+        Gain margin (inf above :data:`~.stability.GAIN_MARGIN_INFINITE`; a phase crossover at
+        the Nyquist frequency, where ``L(−1) < 0``, counts), phase margin [deg], phase and
+        gain crossovers [rad/s] (NaN if absent) and the delay margin [s] (the minimum of
+        PM/ω over every gain crossover).
     """
     import control
 
@@ -109,6 +110,16 @@ def discrete_margins(L: Any) -> tuple[float, float, float, float, float]:
             delay = min(delay, math.radians(p % 360.0) / w)
     gm = finite_gain_margin(gm)
     wpc = math.nan if math.isinf(gm) else float(unwarp(wpc))
+    # the Nyquist frequency maps to nu = inf, where the bilinear image finds no crossing:
+    # L(-1) is real, and a negative L(-1) is a phase crossover at pi/T
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (L.A, L.B, L.C, L.D))
+    at_nyquist = (
+        float((C @ np.linalg.solve(-np.eye(A.shape[0]) - A, B) + D)[0, 0]) if A.size else float(D[0, 0])
+    )
+    if at_nyquist < 0:
+        g = finite_gain_margin(1.0 / abs(at_nyquist))
+        if math.isfinite(g) and (math.isinf(gm) or abs(math.log(g)) < abs(math.log(gm))):
+            gm, wpc = g, math.pi / T
     return gm, float(pm), wpc, float(unwarp(wgc)) if np.isfinite(wgc) else math.nan, float(delay)
 
 

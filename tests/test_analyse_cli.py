@@ -233,7 +233,8 @@ def test_loop_period_gives_the_sampled_margins(capsys):
     assert d["stable"] is True and len(d["closed_loop_poles_z"]) == len(d["closed_loop_poles"])
     ch = d["channels"]["F"]
     assert ch["continuous_phase_margin_deg"] == cont["channels"]["F"]["phase_margin_deg"]
-    assert 0 < ch["phase_margin_loss_deg"] < 2 and ch["gain_margin"] is None
+    assert 0 < ch["phase_margin_loss_deg"] < 2 and cont["channels"]["F"]["gain_margin"] is None
+    assert ch["gain_margin"] > 10 and ch["phase_crossover_rad_s"] == pytest.approx(314.159265, rel=1e-8)
 
 
 def test_loop_period_unstable_euler_is_a_result(capsys):

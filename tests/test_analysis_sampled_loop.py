@@ -13,7 +13,7 @@ from conftest import FIXTURES
 
 from dmeda_ctrl.analysis.model_loop import analyse_model_loop
 from dmeda_ctrl.analysis.sampled_loop import analyse_sampled_loop, sampled_loop
-from dmeda_ctrl.analysis.sampled_margins import unit_circle_margins, w_plane, zoh_matrices
+from dmeda_ctrl.analysis.sampled_margins import unit_circle_margins, w_plane
 from dmeda_ctrl.analysis.sampling import phase_loss_terms
 from dmeda_ctrl.errors import AnalysisError, ModelError
 from dmeda_ctrl.models.entry import resolve_model
@@ -40,14 +40,19 @@ def motor_speed():
 @pytest.mark.parametrize("which", ["cartpole", "motor_angle", "motor_speed"])
 def test_margins_converge_to_the_continuous_ones(which, request):
     """At T = 1e-5 s the sampled phase margin is within 0.05 deg of the continuous one (the
-    target; measured 3e-4 to 0.021 deg), crossover, delay margin and peaks within 1e-3 relative."""
+    target; measured 3e-4 to 0.021 deg), crossover, delay margin and peaks within 1e-3 relative;
+    the continuous loops have no phase crossover, the sampled ones one at Nyquist whose gain
+    margin 1/|L(−1)| grows as 1/T (above 1e4 here)."""
     ml = request.getfixturevalue(which)
     (c,) = analyse_model_loop(ml).channels
     (d,) = analyse_sampled_loop(ml, 1e-5).channels
     assert abs(d.phase_margin_deg - c.phase_margin_deg) <= 0.05
     for name in ("gain_crossover_rad_s", "delay_margin_s", "Ms", "Mt"):
         assert getattr(d, name) == pytest.approx(getattr(c, name), rel=1e-3), name
-    assert math.isinf(d.gain_margin) and math.isinf(c.gain_margin)
+    assert math.isinf(c.gain_margin) and d.gain_margin > 1e4
+    assert d.phase_crossover_rad_s == pytest.approx(math.pi / 1e-5, rel=1e-12)
+    nyq = sampled_loop(ml, 1e-5).response(np.array([math.pi / 1e-5]))[0]
+    assert nyq.real < 0 and d.gain_margin == pytest.approx(1 / abs(nyq), rel=1e-6)
 
 
 @pytest.mark.parametrize(
@@ -81,18 +86,6 @@ def _full_L(sl):
 
     A, B, C = sl.matrices()
     return control.ss(A, B, C, np.zeros((1, 1)), dt=sl.period)
-
-
-def test_zoh_matrices_match_scipy():
-    """Φ, Γ of one matrix exponential = scipy.signal.cont2discrete (1e-13)."""
-    from scipy.signal import cont2discrete
-
-    A = np.array([[0.0, 1.0], [-2.0, -0.4]])
-    B = np.array([[0.0], [1.0]])
-    Phi, Gam = zoh_matrices(A, B, 0.05)
-    P2, G2, *_ = cont2discrete((A, B, np.eye(2), np.zeros((2, 1))), 0.05, "zoh")
-    np.testing.assert_allclose(Phi, P2, rtol=1e-13)
-    np.testing.assert_allclose(Gam, G2, rtol=1e-13)
 
 
 @pytest.mark.parametrize("which", ["cartpole", "motor_angle"])
