@@ -41,6 +41,7 @@ CHOICES = (
     "codegen",
     "model",
     "report",
+    "sampling",
 )
 
 __all__ = ["HELP", "CHOICES", "add_arguments", "run"]
