@@ -9,10 +9,10 @@ The loop of :func:`analyse_sampled_loop`, per sample k (period T):
   discretised by *method*, *form*, a computation delay of N samples) as its linear
   ``state_space()``: ``s[k+1] = A s + B [y; r]``, ``u_c[k] = C s + D [y; r]``.
 
-The loop is broken at the plant input as in the continuous analysis: the applied input
-``u_p[k]`` drives the plant *and* the observer (whose input the controller otherwise feeds
-with its own command — the anti-windup wiring), the controller computes ``u_c[k]``, and
-``L(z) = −u_c/u_p`` (negative feedback, closing with ``u_p = u_c``).  Its frequency response
+The loop is broken at the plant input as in the continuous analysis: ``u_p[k]`` drives the
+plant; the controller, its observer included, runs on its own command (the observer is on the
+controller's side of the break), computes ``u_c[k]``, and ``L(z) = −u_c/u_p`` (negative
+feedback, closing with ``u_p = u_c``).  Its frequency response
 ``L(e^(jωT))`` runs up to the Nyquist frequency ``π/T``.
 
 Margins: :attr:`~.loops.ChannelLoop.L` is a python-control ``StateSpace`` with ``dt = T``.
@@ -68,8 +68,9 @@ class SampledLoop:
     Phi, Gamma, Cp : ndarray
         ZOH plant (nx×nx, nx×1) and its output row (1×nx).
     Ac, By, G, Cc, Dy : ndarray
-        Controller broken at its observer input: ``s+ = Ac s + By y + G u_p``,
-        ``u_c = Cc s + Dy y`` (the set-point held at its operating value).
+        The controller: ``s+ = Ac s + By y + G u_p``, ``u_c = Cc s + Dy y`` (the set-point
+        held at its operating value); ``G`` is zero — the observer is fed the controller's own
+        command, not the signal at the break.
     Ap, Bp : ndarray
         The continuous plant (for comparisons).
     state_names : tuple of str
@@ -193,11 +194,10 @@ def sampled_loop(
     Ap, Bp, Cp = _plant(ml)
     Phi, Gamma = zoh_matrices(Ap, Bp, ctrl.period)
     A, B, C, D = ctrl.state_space()
-    n = ctrl.observer.order
+    # the observer is part of the controller: it keeps its own command u_out = C s + D w (as
+    # in the continuous cut); the signal at the break reaches the plant only
     G = np.zeros((A.shape[0], 1))
-    G[:n, 0] = ctrl.observer.Gamma
-    # the observer is fed u_out = C s + D w inside the step: take it out, feed u_p instead
-    Ab, Bb = A - G @ C, B - G @ D
+    Ab, Bb = A, B
     names = (*ml.loop.states.group("plant").names, *ctrl.states.names)
     return SampledLoop(
         period=ctrl.period,

@@ -233,8 +233,10 @@ def test_loop_period_gives_the_sampled_margins(capsys):
     assert d["stable"] is True and len(d["closed_loop_poles_z"]) == len(d["closed_loop_poles"])
     ch = d["channels"]["F"]
     assert ch["continuous_phase_margin_deg"] == cont["channels"]["F"]["phase_margin_deg"]
-    assert 0 < ch["phase_margin_loss_deg"] < 2 and cont["channels"]["F"]["gain_margin"] is None
-    assert ch["gain_margin"] > 10 and ch["phase_crossover_rad_s"] == pytest.approx(314.159265, rel=1e-8)
+    assert 0 < ch["phase_margin_loss_deg"] < 2
+    # the sampled loop's phase crossover lies just below the continuous one (a small phase loss)
+    gm_c, w_c = cont["channels"]["F"]["gain_margin"], cont["channels"]["F"]["phase_crossover_rad_s"]
+    assert 0.95 * gm_c < ch["gain_margin"] < gm_c and 0.95 * w_c < ch["phase_crossover_rad_s"] < w_c
 
 
 def test_loop_period_unstable_euler_is_a_result(capsys):

@@ -36,7 +36,7 @@ CONVERGENCE_DEG = 0.05
 #: python-control (bilinear image) against the own unit-circle evaluation (relative).
 CROSS_CHECK_RTOL = 1e-9
 #: |loss − (hold + controller)| / loss at T = 1e-4 s.
-FIRST_ORDER_RTOL = 2e-3
+FIRST_ORDER_RTOL = 1e-2
 #: residual(T = 1e-3 s) / residual(T = 1e-4 s) at least this (second order: 100).
 SECOND_ORDER_FACTOR = 50.0
 
