@@ -133,7 +133,10 @@ def _cut(ml: ModelLoop) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     loop = ml.loop
     n = loop.cut.numel_in(1)
     names = list(loop.cut.name_in())
-    point = {names[0]: ml.x0, names[1]: np.zeros(n), names[2]: ml.u0, names[3]: ml.p0}
+    # the break carries the operating command u_c0 (u_c does not depend on u_p: checked below),
+    # so the plant is linearised where the loop runs, not at u = 0
+    u_c0 = np.asarray(loop.cut(ml.x0, np.zeros(n), ml.u0, ml.p0)[1], dtype=float).ravel()
+    point = {names[0]: ml.x0, names[1]: u_c0, names[2]: ml.u0, names[3]: ml.p0}
     lin = linearise_function(
         loop.cut,
         point,

@@ -194,3 +194,17 @@ def test_stability_margins_says_why_the_closed_loop_is_not_stable():
     assert m.closed_loop_stable is False
     assert m.closed_loop_reason == "marginally stable: pole 0 from theta (not fed back)"
     assert m.to_dict()["closed_loop_reason"] == m.closed_loop_reason
+
+
+def test_the_cut_is_linearised_at_the_operating_command():
+    """Closing the cut loop (u_p = u_c) gives the closed loop's own poles (1e-9): the plant at
+    the break is linearised at the trimmed command u0 = 0.5, where its input gain is 1 + x0 = 2
+    (at u = 0 the state's own rate −a + u would be −1 instead of −0.5)."""
+    from dmeda_ctrl.analysis.model_loop import _cut
+
+    spec = ControllerSpec(output="x", b0=1.0, controller_bandwidth=2.0)
+    ml = resolve_model(f"{PLANTS}:bilinear", controller=spec, x0={"x": 1.0}, trim=True)
+    A, B, C = _cut(ml)
+    closed = np.sort_complex(np.linalg.eigvals(A + B @ C))  # u_p = u_c, and L = −u_c/u_p
+    poles = np.sort_complex(analyse_model_loop(ml).closed_loop.eigenvalues)
+    np.testing.assert_allclose(closed, poles, rtol=1e-9)
