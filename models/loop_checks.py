@@ -174,7 +174,8 @@ def check_run(
     states : ndarray (N, n)
         The run's states.
     p, u : ndarray
-        Parameters and loop inputs.
+        Parameters and loop inputs: one vector for the run, or one row per sample (N, ·)
+        (a sampled run's held command).
     bound : ndarray (n,)
         Largest magnitude of each state.
     names : tuple of str
@@ -199,7 +200,7 @@ def check_run(
     picks = sorted({*np.linspace(0, max(last, 0), PROBE_SAMPLES).round().astype(int).tolist(), max(last, 0)})
     for k in picks:
         if 0 <= k <= last:
-            probe.check(float(t[k]), states[k], p, u)
+            probe.check(float(t[k]), states[k], p, u[k] if np.ndim(u) == 2 else u)
     if bad is not None:
         k, reason = bad
         fail(

@@ -311,7 +311,7 @@ class LoopSimulation:
 
 
 # --------------------------------------------------------------------------- the loop's pieces
-def _output_names(loop: Any) -> tuple[str, ...]:
+def output_names(loop: Any) -> tuple[str, ...]:
     lay = getattr(loop, "output_layout", None)
     n = loop.outputs.numel_out(0)
     if lay is not None and getattr(lay, "size", None) == n:
@@ -328,7 +328,7 @@ class _Wiring:
     n_estimation: int
 
 
-def _disturbance_target(ml: Any, dist: InputDisturbance | None) -> tuple[str, int] | None:
+def disturbance_target(ml: Any, dist: InputDisturbance | None) -> tuple[str, int] | None:
     """("input" | "control", index) of the disturbed input."""
     if dist is None:
         return None
@@ -439,13 +439,13 @@ def simulate_loop(
     DivergenceError
         A non-finite or unbounded state, or a failed fixed-step check.
     """
-    steps, h = _check_times(ml, duration, dt)
+    steps, h = check_times(ml, duration, dt)
     loop, opts = ml.loop, options or MonitorOptions()
     u = np.array(ml.u0, dtype=float)
     r0 = float(u[0])
     if setpoint is not None:
         u[0] = require_finite("--setpoint", setpoint, ModelError)
-    target = _disturbance_target(ml, disturbance)
+    target = disturbance_target(ml, disturbance)
     wiring = _wire(ml, disturbance, target)
     x0, p = np.asarray(ml.x0, dtype=float), np.asarray(ml.p0, dtype=float)
     times = np.arange(steps + 1) * h
@@ -473,12 +473,12 @@ def simulate_loop(
         command[:, 0],
         *((est_arr[:, 0], est_arr[:, 1]) if est_arr is not None else (None, None)),
     )
-    return _result(
+    return loop_result(
         ml, times, states, y, ua, command[:, 0], dsig[:, 0], est_arr, metrics, disturbance, probe, float(u[0])
     )
 
 
-def _check_times(ml: Any, duration: float, dt: float) -> tuple[int, float]:
+def check_times(ml: Any, duration: float, dt: float) -> tuple[int, float]:
     """(steps, dt) of a run, refused before any work: not the robot, bad times, the sample limit."""
     if getattr(ml, "is_robot", False) or getattr(ml, "loop", None) is None:
         raise ModelError("simulate_loop runs a --model loop; the robot has its own simulate()")
@@ -495,7 +495,7 @@ def _check_times(ml: Any, duration: float, dt: float) -> tuple[int, float]:
     return steps, h
 
 
-def _result(
+def loop_result(
     ml: Any,
     times: np.ndarray,
     states: np.ndarray,
@@ -508,17 +508,20 @@ def _result(
     disturbance: InputDisturbance | None,
     probe: Probe,
     setpoint: float,
+    state_names: tuple[str, ...] | None = None,
+    extra: dict[str, Any] | None = None,
 ) -> LoopSimulation:
+    """The :class:`LoopSimulation` of a run (continuous or sampled: its own state names, *extra* meta)."""
     loop = ml.loop
-    state_names = list(loop.states.names)
-    outs = unique_names(state_names, _output_names(loop), "output")
+    state_names = list(loop.states.names if state_names is None else state_names)
+    outs = unique_names(state_names, output_names(loop), "output")
     ins = unique_names(state_names + outs, loop.inputs.names, "input")
     names = state_names + outs + ins
     if disturbance is not None:
         names += unique_names(names, [f"{disturbance.name}_disturbance"], "signal")
     meta = {
         "model": ml.name,
-        "output": _output_names(loop)[0],
+        "output": output_names(loop)[0],
         "reference": loop.inputs.names[0],
         "control_input": ml.control_inputs[0],
         "setpoint": setpoint,
@@ -531,6 +534,7 @@ def _result(
         "max_dt_rho": probe.max_dt_rho,
         "max_step_error": probe.max_step_error,
         "state_names": tuple(state_names),
+        **(extra or {}),
     }
     return LoopSimulation(
         t=times,

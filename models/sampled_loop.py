@@ -1,0 +1,232 @@
+"""``track --model --period``: a loop's set-point step with its ADRC controller run at a sample period.
+
+:func:`simulate_sampled_loop` is :func:`~.loop_run.simulate_loop` with the controller of the
+:class:`~.adrc.ADRCLoop` replaced by its discrete form (:func:`~.discrete_control.discretise`,
+period T, ``method``, ``form``, ``delay_samples``).  Per sample k at ``t_k = kT``::
+
+    y[k]         = x_plant(t_k)[output]          r[k] = reference (+ its disturbance) at t_k
+    u[k], s[k+1] = ctrl_step(s[k], y[k], r[k])
+    x_plant      = RK4 over the M = T / dt steps of [t_k, t_(k+1)) with u[k] held (ZOH)
+
+The plant is the loop's own (``cut`` at the control input, as :mod:`.sampled`), integrated with
+the same fixed ``dt`` as the continuous run (``dt`` must divide T); the disturbance enters
+as in :mod:`.loop_run` (evaluated at the RK4 stages; on the control input it is added to
+what the plant receives, ``u_plant = u[k] + d(t)``).  The result is a
+:class:`~.loop_run.LoopSimulation` on the ``dt`` grid: the plant states, then the
+controller's state held between samples (observer ``eso_z1 …``, command history), the
+command held, and the same metrics, checks (:func:`~.loop_checks.check_run`), CSV and plot.
+The estimation error is the held observer state against the true total disturbance.
+An unstable discrete controller (a forward-Euler ESO at large ω_o·T) is a result: its
+states cross their bound and the run raises :class:`~dmeda_ctrl.errors.DivergenceError`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from dmeda_ctrl.errors import ModelError
+from dmeda_ctrl.options import require_finite, require_positive
+
+from .adrc import ADRCLoop
+from .discrete_control import DiscreteController, discretise
+from .integrators import rk4_step
+from .loop_checks import check_run, fail
+from .loop_metrics import step_metrics
+from .loop_run import InputDisturbance, LoopSimulation, check_times, disturbance_target, loop_result
+from .monitor import MonitorOptions
+
+__all__ = ["simulate_sampled_loop", "samples_per_period"]
+
+#: Relative tolerance of ``period / dt`` being a whole number.
+_DIVIDE_TOLERANCE = 1e-9
+
+
+def samples_per_period(period: float, dt: float) -> int:
+    """M = T / dt, refused unless *dt* divides *period*.
+
+    Parameters
+    ----------
+    period, dt : float
+        Sample period and integration step [s].
+
+    Returns
+    -------
+    int
+        Integration steps per sample (≥ 1).
+
+    Raises
+    ------
+    ModelError
+        A period or step that is not positive, or ``T / dt`` not a whole number.
+    """
+    T = require_positive("--period", period, ModelError)
+    h = require_positive("--dt", dt, ModelError)
+    m = round(T / h)
+    if m < 1 or abs(m * h - T) > _DIVIDE_TOLERANCE * T:
+        raise ModelError(
+            f"--dt {h:g} s must divide --period {T:g} s (the plant's step within a sample; "
+            f"T / dt = {T / h:.6g})"
+        )
+    return int(m)
+
+
+def _functions(ml: Any, ctrl: DiscreteController, dist: InputDisturbance | None, m: int, dt: float):
+    """``sample(x, s, t_k, p, u) -> (x_next, s_next, x_steps, u_c)`` and the signals on the grid."""
+    loop: ADRCLoop = ml.loop
+    target = disturbance_target(ml, dist)
+    plant = loop.states.group("plant")
+    nx, n_eso, nu = plant.size, loop.states.size - plant.size, loop.inputs.size
+    j = plant.index(loop.output)
+    x, t, uc = ca.SX.sym("x", nx), ca.SX.sym("t"), ca.SX.sym("u_c")
+    u, p = ca.SX.sym("u", nu), ca.SX.sym("p", loop.parameters.size)
+    d = dist.part().expr(t) if dist is not None else ca.SX(0)
+    ua = u + d * ca.DM.eye(nu)[:, target[1]] if target is not None and target[0] == "input" else u
+    up = uc + d if target is not None and target[0] == "control" else uc
+    full = ca.vertcat(x, ca.SX.zeros(n_eso))
+    xdot = loop.cut(full, up, ua, p)[0][:nx]
+    rate = ca.Function("plant_rate", [x, t, uc, u, p], [xdot], ["x", "t", "u_c", "u", "p"], ["xdot"])
+    steps = rk4_step(rate, dt).mapaccum("sample_steps", m, [0], [0])
+    xm, sm, tk = ca.MX.sym("x", nx), ca.MX.sym("s", ctrl.n_state), ca.MX.sym("t_k")
+    um, pm = ca.MX.sym("u", nu), ca.MX.sym("p", loop.parameters.size)
+    ref = ca.Function("reference", [t, u], [ua[0]])
+    u_c, s_next = ctrl.ctrl_step(sm, xm[j], ref(tk, um))
+    x_steps = steps(xm, tk + dt * ca.DM(np.arange(m)).T, u_c, um, pm)
+    sample = ca.Function(
+        "sampled_loop_step",
+        [xm, sm, tk, pm, um],
+        [x_steps[:, m - 1], s_next, x_steps, u_c],
+        ["x", "s", "t", "p", "u"],
+        ["x_next", "s_next", "x_steps", "u_c"],
+    )
+    # the run as check_run and the signals see it: state (plant, controller), inputs (u, u_c)
+    s, w = ca.SX.sym("s", ctrl.n_state), ca.vertcat(u, uc)
+    xc = ca.vertcat(x, s)
+    held = ca.Function("held_rate", [xc, t, p, w], [ca.vertcat(xdot, ca.SX.zeros(ctrl.n_state))])
+    z = s[: ctrl.observer.order]
+    y = ca.vertcat(x[j], uc, z[z.numel() - 1])  # output_layout: output, command, estimate
+    est = ca.vertcat(z[z.numel() - 1] - (_y_rho(loop, x, xdot, j) - loop.b0 * uc), z[0] - x[j])
+    signals = ca.Function("sampled_signals", [xc, t, p, w], [ua, uc, d, y, est])
+    return sample, held, signals
+
+
+def _y_rho(loop: ADRCLoop, x: Any, xdot: Any, j: int) -> Any:
+    """y^(ρ) along the plant with its inputs held (the Lie derivatives of x_j)."""
+    deriv = x[j]
+    for _ in range(loop.relative_degree):
+        deriv = ca.jtimes(deriv, x, xdot)
+    return deriv
+
+
+def simulate_sampled_loop(
+    ml: Any,
+    duration: float,
+    dt: float,
+    period: float,
+    *,
+    method: str = "zoh",
+    form: str = "predictive",
+    delay_samples: int = 0,
+    setpoint: float | None = None,
+    disturbance: InputDisturbance | None = None,
+    options: MonitorOptions | None = None,
+) -> LoopSimulation:
+    """Run a resolved ADRC loop with its discrete controller (module docstring).
+
+    Parameters
+    ----------
+    ml : ModelLoop
+        :func:`~.entry.resolve_model` of a model closed with an ADRC controller (not the robot).
+    duration, dt : float
+        Simulated time and the plant's fixed RK4 step [s]; ``K = round(duration / T)`` samples.
+    period : float
+        Sample period T [s] (a whole multiple of *dt*).
+    method, form : str
+        Discretisation of the observer (:func:`~.discrete.discretise_eso`).
+    delay_samples : int
+        Computation delay N [samples].
+    setpoint, disturbance, options
+        As :func:`~.loop_run.simulate_loop`.
+
+    Returns
+    -------
+    LoopSimulation
+        ``meta`` adds ``period``, ``discretisation``, ``form``, ``delay_samples`` and
+        ``observer_poles_max`` (the largest |pole| of the discrete observer).
+
+    Raises
+    ------
+    ModelError
+        The robot or a loop that is not an ADRC loop, bad times, *dt* not dividing *period*,
+        fewer than one sample, a bad method/form/delay, an unknown disturbance input.
+    LimitError
+        More samples than the ``samples`` limit.
+    DivergenceError
+        A non-finite or unbounded state (plant or controller), or a failed fixed-step check.
+    """
+    check_times(ml, duration, dt)
+    if not isinstance(ml.loop, ADRCLoop):
+        raise ModelError(f"{ml.name}: --period discretises an ADRC loop's controller; this loop is not one")
+    m = samples_per_period(period, dt)
+    K = int(round(float(duration) / float(period)))
+    if K < 1:
+        raise ModelError(f"--duration {duration:g} s is shorter than one sample (--period {period:g} s)")
+    loop, opts = ml.loop, options or MonitorOptions()
+    ctrl = discretise(loop, float(period), method, form, delay_samples=delay_samples)
+    u = np.array(ml.u0, dtype=float)
+    r0 = float(u[0])
+    if setpoint is not None:
+        u[0] = require_finite("--setpoint", setpoint, ModelError)
+    plant = loop.states.group("plant")
+    x0, p = np.asarray(ml.x0, dtype=float), np.asarray(ml.p0, dtype=float)
+    xp0, s0 = x0[: plant.size], ctrl.state_from_observer(x0[plant.size :])
+    sample, held, signals = _functions(ml, ctrl, disturbance, m, dt)
+    run = sample.mapaccum("sampled_loop_run", K, [0, 1], [0, 1])
+    t_k = np.arange(K) * float(period)
+    _, s_all, x_all, uc = (np.asarray(v, dtype=float) for v in run(xp0, s0, t_k[None, :], p, u))
+    n = K * m
+    times = np.arange(n + 1) * dt
+    ctrl_states = np.vstack([s0, s_all.T])  # s[k], k = 0 … K
+    cmd = np.append(uc.ravel(), np.nan)
+    cmd[-1] = float(ctrl.ctrl_step(ctrl_states[-1], x_all[plant.index(loop.output), -1], u[0])[0])
+    hold = np.minimum(np.arange(n + 1) // m, K)
+    states = np.hstack([np.vstack([xp0, x_all.T]), ctrl_states[hold]])
+    w = np.column_stack([np.tile(u, (n + 1, 1)), cmd[hold]])
+    amplitude = abs(disturbance.amplitude) if disturbance is not None else 0.0
+    both0 = states[0]
+    scale = np.maximum.reduce(
+        [np.ones_like(both0), np.abs(both0), np.full_like(both0, max(abs(r0), abs(u[0]), amplitude))]
+    )
+    names = (*plant.names, *ctrl.states.names)
+    probe = check_run(held, times, states, p, w, opts.state_bound * scale, names, opts)
+    sig = [np.asarray(v, dtype=float) for v in signals.map(n + 1)(states.T, times[None, :], p, w.T)]
+    ua, command, dsig, y, est = (s.T for s in sig)
+    if not (np.isfinite(y).all() and np.isfinite(command).all()):
+        k = int(np.argmax(~(np.isfinite(y).all(axis=1) & np.isfinite(command).all(axis=1))))
+        fail(float(times[k]), "non-finite output", "check the model's output at this state")
+    metrics = step_metrics(times, y[:, 0], float(u[0]), command[:, 0], est[:, 0], est[:, 1])
+    extra = {
+        "period": float(period),
+        "discretisation": ctrl.observer.method,
+        "form": ctrl.observer.form,
+        "delay_samples": ctrl.options.delay_samples,
+        "observer_poles_max": float(np.max(np.abs(ctrl.observer.poles()))),
+    }
+    return loop_result(
+        ml,
+        times,
+        states,
+        y,
+        ua,
+        command[:, 0],
+        dsig[:, 0],
+        est,
+        metrics,
+        disturbance,
+        probe,
+        float(u[0]),
+        state_names=names,
+        extra=extra,
+    )
