@@ -27,7 +27,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from dmeda_ctrl.errors import ModelError
+from dmeda_ctrl.errors import DivergenceError, ModelError
 from dmeda_ctrl.options import require_finite, require_positive
 
 from .adrc import ADRCLoop
@@ -110,6 +110,20 @@ def _functions(ml: Any, ctrl: DiscreteController, dist: InputDisturbance | None,
     est = ca.vertcat(z[z.numel() - 1] - (_y_rho(loop, x, xdot, j) - loop.b0 * uc), z[0] - x[j])
     signals = ca.Function("sampled_signals", [xc, t, p, w], [ua, uc, d, y, est])
     return sample, held, signals
+
+
+def _explain(exc: DivergenceError, ctrl: DiscreteController) -> None:
+    """Re-raise a failed check of a sampled run with what the sample period may have done."""
+    reason, hint = exc.reason, str(exc).split(f"{exc.reason}; ", 1)[-1]
+    pole = float(np.max(np.abs(ctrl.observer.poles())))
+    if pole >= 1.0:
+        hint = (
+            f"the discrete observer is unstable (largest |pole| {pole:.3g} >= 1 with {ctrl.observer.method} "
+            f"at --period {ctrl.period:g} s): try --method zoh or a shorter --period"
+        )
+    else:
+        hint = f"{hint}; or the sampled loop is unstable at --period {ctrl.period:g} s (try a shorter one)"
+    fail(float(exc.t), reason, hint)
 
 
 def _y_rho(loop: ADRCLoop, x: Any, xdot: Any, j: int) -> Any:
@@ -200,7 +214,10 @@ def simulate_sampled_loop(
         [np.ones_like(both0), np.abs(both0), np.full_like(both0, max(abs(r0), abs(u[0]), amplitude))]
     )
     names = (*plant.names, *ctrl.states.names)
-    probe = check_run(held, times, states, p, w, opts.state_bound * scale, names, opts)
+    try:
+        probe = check_run(held, times, states, p, w, opts.state_bound * scale, names, opts)
+    except DivergenceError as exc:
+        _explain(exc, ctrl)
     sig = [np.asarray(v, dtype=float) for v in signals.map(n + 1)(states.T, times[None, :], p, w.T)]
     ua, command, dsig, y, est = (s.T for s in sig)
     if not (np.isfinite(y).all() and np.isfinite(command).all()):

@@ -44,6 +44,9 @@ _DEFAULT_DURATION = 30.0
 #: Simulated time of a ``--model`` loop without ``--duration`` [s].
 _DEFAULT_MODEL_DURATION = 10.0
 
+#: ``--method`` values that discretise the controller (``--period``).
+_DISCRETISATIONS = ("zoh", "tustin", "euler")
+
 #: The robot's ``--disturbance`` when none is given (another model's default: no disturbance).
 _ROBOT_DISTURBANCE = "constant"
 
@@ -167,10 +170,12 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--method",
-        choices=("rk4", "cvodes"),
-        default="rk4",
-        help="rk4: compiled fixed step (fast, default); cvodes: adaptive (accurate)",
+        choices=("rk4", "cvodes", *_DISCRETISATIONS),
+        default=None,
+        help="robot: rk4 compiled fixed step (fast, default) or cvodes adaptive (accurate); "
+        "with --period: the controller's discretisation zoh (default), tustin or euler",
     )
+    _add_period_arguments(parser)
     parser.add_argument(
         "--seed",
         type=nonnegative_int,
@@ -183,6 +188,31 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_output_file(parser, "--csv", metavar="FILE", default=None, help="write the time series as CSV")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def _add_period_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--period`` and the discrete controller's form and delay (a --model ADRC loop)."""
+    parser.add_argument(
+        "--period",
+        type=float,
+        default=None,
+        metavar="T",
+        help="--model: run the ADRC controller discretely at sample period T [s], held between "
+        "samples (ZOH) on the continuous plant; --dt must divide T",
+    )
+    parser.add_argument(
+        "--form",
+        choices=("predictive", "current"),
+        default=None,
+        help="with --period: the discrete observer's form (default predictive)",
+    )
+    parser.add_argument(
+        "--delay-samples",
+        type=nonnegative_int,
+        default=None,
+        metavar="N",
+        help="with --period: computation delay of N samples (default 0)",
+    )
 
 
 def _finite(name: str, value: float | None, low: float | None = None, strict: bool = False) -> None:
@@ -373,6 +403,8 @@ def run(args: argparse.Namespace) -> int:
         return _run_model(args)
     if getattr(args, "setpoint", None) is not None:
         raise ConfigError("--setpoint is an option of a --model loop; the robot follows --reference")
+    _refuse_robot_period(args)
+    args.method = args.method or "rk4"
     if args.disturbance is None:
         args.disturbance = _ROBOT_DISTURBANCE
     _check_args(args)
@@ -405,10 +437,45 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _refuse_robot_period(args: argparse.Namespace) -> None:
+    """The robot's track has no sampled controller: refuse ``--period`` and its options."""
+    if args.period is not None:
+        raise ConfigError(
+            "--period is an option of a --model ADRC loop; the robot's track runs its DME-DA "
+            "controller in continuous time (its discrete form is in dmeda codegen)"
+        )
+    for name, value in (("--form", args.form), ("--delay-samples", args.delay_samples)):
+        if value is not None:
+            raise ConfigError(f"{name} is an option of --period (a --model ADRC loop)")
+    if args.method in _DISCRETISATIONS:
+        raise ConfigError(
+            f"--method {args.method} discretises the controller of --period (a --model ADRC loop); "
+            "the robot's are rk4, cvodes"
+        )
+
+
+def _check_period_args(args: argparse.Namespace) -> None:
+    """--period's method, form and delay: given together, and a discretisation as the method."""
+    if args.period is None:
+        for name, value in (("--form", args.form), ("--delay-samples", args.delay_samples)):
+            if value is not None:
+                raise ConfigError(f"{name} is an option of the discrete controller: it needs --period T")
+        if args.method in _DISCRETISATIONS:
+            raise ConfigError(f"--method {args.method} discretises the controller: it needs --period T")
+        return
+    _finite("--period", args.period, 0.0, strict=True)
+    if args.method not in (None, *_DISCRETISATIONS):
+        raise ConfigError(
+            f"--method {args.method} with --period: the method is the controller's discretisation "
+            f"({', '.join(_DISCRETISATIONS)}); the plant runs fixed-step RK4 at --dt"
+        )
+
+
 def _check_model_args(args: argparse.Namespace) -> float:
     """Refuse the robot's options with another model; the simulated time."""
     check_robot_options(args)
-    if args.method != "rk4":
+    _check_period_args(args)
+    if args.period is None and args.method not in (None, "rk4"):
         raise ConfigError(
             f"--method {args.method} is an option of the robot model (--model robot), not of {args.model}: "
             "a --model loop runs fixed-step RK4 (--dt)"
@@ -437,12 +504,20 @@ def _model_text(payload: dict) -> str:
         f"control effort     {fmt('control_effort')} (peak {fmt('control_peak')})",
         f"estimation error   {fmt('estimation_error_max')} (peak, total disturbance)",
     ]
+    if payload.get("period") is not None:
+        lines.insert(
+            1,
+            f"discrete controller: {payload['discretisation']} {payload['form']} observer at T = "
+            f"{payload['period']:g} s, delay {payload['delay_samples']} samples "
+            f"(largest observer |pole| {payload['observer_poles_max']:.4g})",
+        )
     return "\n".join(lines + [f"{k}: {payload[k]}" for k in ("plot", "csv") if payload.get(k)])
 
 
 def _run_model(args: argparse.Namespace) -> int:
     """``track --model``: the loop's step response with a disturbance (:mod:`~dmeda_ctrl.models.loop_run`)."""
     from ..models.loop_run import InputDisturbance, simulate_loop
+    from ..models.sampled_loop import simulate_sampled_loop
 
     duration = _check_model_args(args)
     given = args.disturbance not in (None, "none")
@@ -452,8 +527,28 @@ def _run_model(args: argparse.Namespace) -> int:
     settings = dict(
         model=ml.name, setpoint=args.setpoint, disturbance=args.disturbance, duration=duration, dt=args.dt
     )
+    if args.period is not None:
+        settings.update(
+            period=args.period,
+            discretisation=args.method or "zoh",
+            form=args.form or "predictive",
+            delay_samples=args.delay_samples or 0,
+        )
     try:
-        result = simulate_loop(ml, duration, args.dt, setpoint=args.setpoint, disturbance=disturbance)
+        if args.period is None:
+            result = simulate_loop(ml, duration, args.dt, setpoint=args.setpoint, disturbance=disturbance)
+        else:
+            result = simulate_sampled_loop(
+                ml,
+                duration,
+                args.dt,
+                args.period,
+                method=settings["discretisation"],
+                form=settings["form"],
+                delay_samples=settings["delay_samples"],
+                setpoint=args.setpoint,
+                disturbance=disturbance,
+            )
     except DivergenceError as exc:
         return _diverged(args, settings, exc, start)
     payload: dict[str, Any] = dict(result.to_dict(), diverged=False)

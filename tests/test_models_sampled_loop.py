@@ -1,0 +1,107 @@
+"""models/sampled_loop.py: a loop's step with its discrete ADRC controller, against the continuous run
+and the independent per-sample path of models/sampled.py."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_models_loop_run import _msd
+
+from dmeda_ctrl.errors import DivergenceError, ModelError
+from dmeda_ctrl.models.discrete_control import discretise
+from dmeda_ctrl.models.entry import ModelLoop
+from dmeda_ctrl.models.loop_run import InputDisturbance, simulate_loop
+from dmeda_ctrl.models.sampled import simulate_sampled
+from dmeda_ctrl.models.sampled_loop import samples_per_period, simulate_sampled_loop
+
+DT = 1e-3
+
+
+@pytest.fixture(scope="module")
+def msd() -> ModelLoop:
+    return _msd()
+
+
+def test_small_period_converges_to_the_continuous_run_first_order(msd):
+    d = InputDisturbance.parse("F:step:0.5")
+    cont = simulate_loop(msd, 3.0, DT, setpoint=1.0, disturbance=d)
+    errors = []
+    for period in (0.008, 0.004, 0.002):
+        run = simulate_sampled_loop(msd, 3.0, DT, period, setpoint=1.0, disturbance=d)
+        assert run.t.shape == cont.t.shape and np.array_equal(run.t, cont.t)
+        errors.append(float(np.max(np.abs(run.outputs[:, 0] - cont.outputs[:, 0]))))
+        # tolerance: the ZOH's half-sample delay, first order in T (measured 0.56 T for a unit step)
+        assert errors[-1] <= 1.0 * period
+        assert run.metrics.iae == pytest.approx(cont.metrics.iae, abs=1.0 * period)
+    # halving T halves the error (first order): ratios measured 2.02, 2.01
+    for big, small in zip(errors, errors[1:]):
+        assert 1.8 <= big / small <= 2.2
+
+
+def test_plant_equals_the_per_sample_path_of_simulate_sampled(msd):
+    period = 0.01
+    run = simulate_sampled_loop(msd, 1.0, DT, period, method="tustin", form="current", setpoint=1.0)
+    ctrl = discretise(msd.loop, period, "tustin", "current")
+    ref = simulate_sampled(msd.loop, ctrl, 1.0, substeps=10, plant_x0=msd.x0[:2], u=[1.0, 0.0])
+    M = 10
+    # the same RK4 steps in another CasADi graph: equal to rounding (1e-12)
+    np.testing.assert_allclose(run.states[::M, :2], ref.plant_states, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(run.states[::M, 2:], ref.controller_states, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(run.command[:-1:M], ref.u, rtol=0, atol=1e-12)
+
+
+def test_command_and_controller_state_are_held_between_samples(msd, tmp_path):
+    run = simulate_sampled_loop(msd, 0.5, DT, 0.005, delay_samples=2, setpoint=1.0)
+    held = run.command[:-1].reshape(-1, 5)
+    assert np.all(held == held[:, :1]) and held[0, 0] == 0.0 and held[1, 0] == 0.0 and held[2, 0] != 0.0
+    assert run.meta["period"] == 0.005 and run.meta["delay_samples"] == 2
+    assert {"eso_z1", "eso_z3", "u_hist0", "u_hist1"} <= set(run.columns_names)
+    table = np.genfromtxt(run.save_csv(tmp_path / "s.csv"), delimiter=",", names=True)
+    for name, column in run.columns().items():
+        np.testing.assert_allclose(table[name], column, rtol=1e-11, atol=1e-300)
+
+
+def test_unstable_euler_observer_diverges(msd):
+    # ω_o = 15: forward Euler's error poles 1 − ω_o T = −2 at T = 0.2 s
+    with pytest.raises(DivergenceError, match=r"discrete observer is unstable \(largest \|pole\| 2 >= 1"):
+        simulate_sampled_loop(msd, 4.0, DT, 0.2, method="euler", setpoint=1.0)
+    simulate_sampled_loop(msd, 4.0, DT, 0.2, method="zoh", setpoint=1.0)  # the ZOH observer is stable
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"period": 0.0025}, r"--dt 0.001 s must divide --period 0.0025 s"),
+        ({"period": -1.0}, "--period must be > 0"),
+        ({"period": 2.0}, "shorter than one sample"),
+        ({"period": 0.01, "method": "rk4"}, "method"),
+        ({"period": 0.01, "delay_samples": -1}, "delay_samples"),
+    ],
+)
+def test_bad_input_raises_model_error(msd, kwargs, message):
+    with pytest.raises(ModelError, match=message):
+        simulate_sampled_loop(msd, 1.0, DT, **kwargs)
+
+
+def test_a_loop_that_is_not_adrc_is_refused(msd):
+    other = ModelLoop(name="plain", loop=_NotADRC(msd.loop), x0=msd.x0, u0=msd.u0, p0=msd.p0)
+    with pytest.raises(ModelError, match="not one"):
+        simulate_sampled_loop(other, 1.0, DT, 0.01)
+
+
+class _NotADRC:
+    """A loop protocol object (not an ADRCLoop)."""
+
+    def __init__(self, loop):
+        self.states, self.inputs, self.parameters, self.outputs = (
+            loop.states,
+            loop.inputs,
+            loop.parameters,
+            loop.outputs,
+        )
+
+
+def test_samples_per_period():
+    assert samples_per_period(0.01, 1e-3) == 10 and samples_per_period(0.003, 1e-3) == 3
+    with pytest.raises(ModelError, match="T / dt = 0.5"):
+        samples_per_period(5e-4, 1e-3)
