@@ -324,3 +324,77 @@ def test_track_model_bad_input_exits_2_one_line_nothing_written(cli, tmp_path, a
     err = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(err) == 1 and message in err[0], proc.stderr
     assert proc.stdout == "" and not csv.exists()
+
+
+def _track_period_args(csv, *extra):
+    base = ["track", "--model", "cartpole", "--setpoint", "0.5", "--disturbance", "F:step:0.2"]
+    return [*base, "--duration", "3", "--dt", "2e-3", "--csv", str(csv), "--json", *extra]
+
+
+def test_track_model_period_converges_to_the_continuous_run_and_csv_equals_the_library(cli, tmp_path):
+    from dmeda_ctrl.models.entry import resolve_model
+    from dmeda_ctrl.models.loop_run import InputDisturbance
+    from dmeda_ctrl.models.sampled_loop import simulate_sampled_loop
+
+    cont, samp = tmp_path / "c.csv", tmp_path / "s.csv"
+    proc_c = cli(*_track_period_args(cont))
+    proc_s = cli(*_track_period_args(samp, "--period", "0.004", "--method", "tustin"))
+    assert proc_c.returncode == 0 and proc_s.returncode == 0, proc_s.stderr
+    dc, ds = json.loads(proc_c.stdout), json.loads(proc_s.stdout)
+    assert ds["period"] == 0.004 and ds["discretisation"] == "tustin" and ds["form"] == "predictive"
+    assert ds["delay_samples"] == 0 and ds["diverged"] is False and 0 < ds["observer_poles_max"] < 1
+    assert set(dc) - {"plot", "csv"} <= set(ds)  # the same report, plus the sampling's keys
+    tc = np.genfromtxt(cont, delimiter=",", names=True)
+    ts = np.genfromtxt(samp, delimiter=",", names=True)
+    assert tc.size == ts.size == 1501 and np.array_equal(tc["time"], ts["time"])
+    # first order in T: max |x_sampled − x_continuous| measured 0.18·T (zoh and tustin alike)
+    assert np.max(np.abs(ts["x"] - tc["x"])) <= 0.5 * 0.004
+    assert ds["iae"] == pytest.approx(dc["iae"], abs=1.0 * 0.004)
+    lib = simulate_sampled_loop(
+        resolve_model("cartpole"),
+        3.0,
+        2e-3,
+        0.004,
+        method="tustin",
+        setpoint=0.5,
+        disturbance=InputDisturbance.parse("F:step:0.2"),
+    )
+    assert ts.dtype.names == ("time", *lib.columns_names)
+    for name, column in lib.columns().items():
+        np.testing.assert_allclose(ts[name], column, rtol=1e-11, atol=1e-300)  # %.12g in the CSV
+
+
+def test_track_model_period_unstable_euler_observer_exits_1_without_files(cli, tmp_path):
+    csv, png = tmp_path / "s.csv", tmp_path / "s.png"
+    # the cart-pole's ω_o = 8 rad/s: forward Euler's poles 1 − ω_o T = −1.4 at T = 0.3 s
+    proc = cli(*_track_period_args(csv, "--period", "0.3", "--method", "euler", "--plot", str(png)))
+    assert proc.returncode == 1
+    data = json.loads(proc.stdout)
+    assert data["diverged"] is True and data["period"] == 0.3 and data["discretisation"] == "euler"
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and "the discrete observer is unstable (largest |pole| 1.4 >= 1" in err[0]
+    assert not csv.exists() and not png.exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--model", "cartpole", "--period", "0.0025"], "--dt 0.001 s must divide --period 0.0025 s"),
+        (["--model", "cartpole", "--period", "-1"], "--period must be > 0"),
+        (["--model", "cartpole", "--period", "2"], "shorter than one sample"),
+        (["--model", "cartpole", "--period", "0.01", "--method", "cvodes"], "--method cvodes with --period"),
+        (["--model", "cartpole", "--method", "euler"], "--method euler discretises the controller"),
+        (["--model", "cartpole", "--form", "current"], "--form is an option of the discrete controller"),
+        (["--model", "cartpole", "--delay-samples", "1"], "--delay-samples is an option of the discrete"),
+        (["--model", "cartpole", "--period", "0.01", "--delay-samples", "65"], "delay_samples"),
+        (["--period", "0.01"], "--period is an option of a --model ADRC loop; the robot's track"),
+        (["--method", "zoh"], "--method zoh discretises the controller of --period"),
+        (["--form", "current"], "--form is an option of --period"),
+    ],
+)
+def test_track_period_bad_input_exits_2_one_line_nothing_written(cli, tmp_path, args, message):
+    csv = tmp_path / "m.csv"
+    proc = cli("track", "--duration", "1", *args, "--csv", str(csv))
+    err = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(err) == 1 and message in err[0], proc.stderr
+    assert proc.stdout == "" and not csv.exists()
