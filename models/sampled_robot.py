@@ -9,7 +9,9 @@
 
 on the plant, reference and disturbance of a continuous :class:`~.closed_loop.ClosedLoop` (its
 plant parameters, its initial state, the ESO started as the continuous loop's).  The whole run
-is one CasADi ``mapaccum``; the result is a :class:`~.sampled.SampledSimulation`.
+is one CasADi ``mapaccum``; the result is a :class:`~.sampled.SampledSimulation`, and
+:func:`sampled_robot_result` turns it into the :class:`~.results.SimulationResult` of the
+robot's ``track`` (metrics, CSV, figure) on the sample grid.
 """
 
 from __future__ import annotations
@@ -27,9 +29,10 @@ from .closed_loop import ClosedLoop
 from .discrete_robot import DiscreteDmeDa
 from .integrators import rk4_step
 from .plant import plant_model
+from .results import SimulationResult, assemble_result
 from .sampled import DEFAULT_STATE_BOUND, SampledSimulation
 
-__all__ = ["simulate_sampled_robot", "robot_sample_function"]
+__all__ = ["simulate_sampled_robot", "robot_sample_function", "sampled_robot_result"]
 
 
 def robot_sample_function(loop: ClosedLoop, controller: DiscreteDmeDa, substeps: int = 4) -> ca.Function:
@@ -143,3 +146,46 @@ def simulate_sampled_robot(
         u=taus.T,
         y=ys.T,
     )
+
+
+def sampled_robot_result(
+    loop: ClosedLoop, controller: DiscreteDmeDa, run: SampledSimulation, meta: dict[str, Any]
+) -> SimulationResult:
+    """The :class:`~.results.SimulationResult` of a sampled run, at its samples.
+
+    The states are the plant's and the discrete ESO's (its first four states, the layout of
+    the continuous loop's ``eso`` group), the applied and commanded torque the held ``τ[k]``
+    (the last sample: the controller's next command); the loop's other outputs (reference,
+    the kinematic command of the continuous law at the plant state, the ESO estimate, the
+    true lumped disturbance under the applied torque, frame errors) and the tracking metrics
+    are those of the continuous closed loop at these states (``core_outputs`` with the torque
+    cut open).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The loop of :func:`simulate_sampled_robot` (a DME-DA loop without controller states).
+    controller : DiscreteDmeDa
+        The discrete controller of the run.
+    run : SampledSimulation
+        :func:`simulate_sampled_robot`'s result.
+    meta : dict
+        Settings recorded in the result.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    ModelError
+        A loop with controller states (a baseline) or with the command as the delayed signal.
+    """
+    if loop.n_core != 9 or loop.options.delay_signal != "torque":
+        raise ModelError("sampled_robot_result needs the DME-DA loop (plant, ESO) with torque actuation")
+    last = controller.ctrl_step(
+        run.controller_states[-1], run.plant_states[-1], loop.reference.function(run.t[-1])
+    )
+    tau = np.vstack([run.u, np.asarray(last[0], dtype=float).ravel()])
+    states = np.hstack([run.plant_states, run.controller_states[:, :4]])
+    return assemble_result(loop, run.t, states, loop.p0, meta, applied=tau, torques=tau)

@@ -387,9 +387,18 @@ def test_track_model_period_unstable_euler_observer_exits_1_without_files(cli, t
         (["--model", "cartpole", "--form", "current"], "--form is an option of the discrete controller"),
         (["--model", "cartpole", "--delay-samples", "1"], "--delay-samples is an option of the discrete"),
         (["--model", "cartpole", "--period", "0.01", "--delay-samples", "65"], "delay_samples"),
-        (["--period", "0.01"], "--period is an option of a --model ADRC loop; the robot's track"),
-        (["--method", "zoh"], "--method zoh discretises the controller of --period"),
-        (["--form", "current"], "--form is an option of --period"),
+        (["--method", "zoh"], "--method zoh discretises the controller: it needs --period T"),
+        (["--form", "current"], "--form is an option of the discrete controller: it needs --period"),
+        (["--period", "0.01", "--dt", "3e-3"], "--dt 0.003 s must divide --period 0.01 s"),
+        (["--period", "0.01", "--method", "rk4"], "--method rk4 with --period"),
+        (["--period", "0.01", "--controller", "pso-ga-pid"], "--controller pso-ga-pid is not an option of"),
+        (["--period", "0.01", "--noise", "0.1"], "--noise is not an option of --period"),
+        (
+            ["--period", "0.01", "--delay", "0.1"],
+            "--delay is not an option of --period (use --delay-samples N)",
+        ),
+        (["--period", "0.01", "--no-eso"], "--no-eso is not an option of --period"),
+        (["--period", "0"], "--period must be > 0"),
     ],
 )
 def test_track_period_bad_input_exits_2_one_line_nothing_written(cli, tmp_path, args, message):
@@ -398,3 +407,38 @@ def test_track_period_bad_input_exits_2_one_line_nothing_written(cli, tmp_path, 
     err = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(err) == 1 and message in err[0], proc.stderr
     assert proc.stdout == "" and not csv.exists()
+
+
+def test_track_robot_period_converges_to_the_continuous_track_and_csv_equals_the_library(cli, tmp_path):
+    from dmeda_ctrl.models.closed_loop import closed_loop
+    from dmeda_ctrl.models.discrete_robot import discretise_dme_da
+    from dmeda_ctrl.models.sampled_robot import sampled_robot_result, simulate_sampled_robot
+
+    runs = {}
+    for name, extra in (("c", []), ("s", ["--period", "2e-3"])):
+        csv = tmp_path / f"{name}.csv"
+        proc = cli("track", "--duration", "3", "--dt", "2e-3", "--csv", str(csv), "--json", *extra)
+        assert proc.returncode == 0, proc.stderr
+        runs[name] = (json.loads(proc.stdout), np.genfromtxt(csv, delimiter=",", names=True))
+    (dc, tc), (ds, ts) = runs["c"], runs["s"]
+    assert ds["period"] == 2e-3 and ds["discretisation"] == "zoh" and ds["observer_stable"] is True
+    assert set(KEYS) <= set(ds) and tc.dtype.names == ts.dtype.names and tc.size == ts.size == 1501
+    # first order in T: positions measured 1.3e-5 m apart at T = 2 ms (6.5e-6 at 1 ms)
+    assert np.max(np.hypot(ts["x"] - tc["x"], ts["y"] - tc["y"])) <= 3e-5
+    assert ds["position_error_max"] == pytest.approx(dc["position_error_max"], rel=0.1)
+    loop = closed_loop(reference="circle")
+    ctrl = discretise_dme_da(2e-3, config=loop.config)
+    lib = sampled_robot_result(loop, ctrl, simulate_sampled_robot(loop, ctrl, 3.0, substeps=1), {})
+    for name, column in lib.columns().items():
+        np.testing.assert_allclose(ts[name], column, rtol=1e-9, atol=1e-300)  # %.10g in the CSV
+    assert np.all(ts["tau_r"][:-1] == ts["tau_r_cmd"][:-1])  # the held torque is the applied one
+
+
+def test_track_robot_period_unstable_euler_eso_exits_1_without_files(cli, tmp_path):
+    csv = tmp_path / "r.csv"
+    args = ["--reference", "line", "--eso-bandwidth", "40", "--period", "0.06", "--method", "euler"]
+    proc = cli("track", *args, "--dt", "0.01", "--duration", "30", "--csv", str(csv), "--json")
+    assert proc.returncode == 1 and json.loads(proc.stdout)["diverged"] is True
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and "the discrete ESO is unstable (euler at --period 0.06 s)" in err[0]
+    assert not csv.exists()

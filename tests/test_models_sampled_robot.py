@@ -45,3 +45,21 @@ def test_bad_input():
         simulate_sampled_robot(closed_loop(options=ClosedLoopOptions(delay=0.05)), c, 1.0)
     with pytest.raises(ModelError, match="shorter than one sample"):
         simulate_sampled_robot(closed_loop(), c, 1e-4)
+
+
+def test_sampled_robot_result_is_the_track_result_at_the_samples():
+    """The SimulationResult of a sampled run: its states, the held torque applied, and tracking
+    metrics within 5 % of the continuous loop's at T = 1 ms (measured 4 % at T = 2 ms)."""
+    from dmeda_ctrl.models.sampled_robot import sampled_robot_result
+
+    loop = closed_loop(reference="circle")
+    ctrl = discretise_dme_da(1e-3, config=loop.config)
+    run = simulate_sampled_robot(loop, ctrl, 3.0, substeps=1)
+    res = sampled_robot_result(loop, ctrl, run, {"period": 1e-3})
+    assert np.array_equal(res.states[:, :5], run.plant_states) and res.meta == {"period": 1e-3}
+    assert np.array_equal(res.torques[:-1], run.u) and np.array_equal(res.torque_commands, res.torques)
+    cont = simulate(loop, duration=3.0, dt=1e-3)
+    for key in ("position_error_max", "position_error_rms", "disturbance_estimate_error_max"):
+        assert getattr(res.metrics, key) == pytest.approx(getattr(cont.metrics, key), rel=0.05)
+    with pytest.raises(ModelError, match="needs the DME-DA loop"):
+        sampled_robot_result(closed_loop(velocity_controller="pso-ga-pid"), ctrl, run, {})

@@ -300,6 +300,14 @@ def _text(payload: dict) -> str:
             f"disturbance est. err max {fmt(payload['disturbance_estimate_error_max'])} m/s² (outside edge windows)",
             f"overshoot                {fmt(payload['overshoot_percent'])} %",
         ]
+        + (
+            [
+                f"discrete DME-DA: {payload['discretisation']} {payload['form']} ESO at T = "
+                f"{payload['period']:g} s, delay {payload['delay_samples']} samples (reported per sample)"
+            ]
+            if payload.get("period") is not None
+            else []
+        )
         + ([f"plot: {payload['plot']}"] if payload.get("plot") else [])
     )
 
@@ -403,6 +411,8 @@ def run(args: argparse.Namespace) -> int:
         return _run_model(args)
     if getattr(args, "setpoint", None) is not None:
         raise ConfigError("--setpoint is an option of a --model loop; the robot follows --reference")
+    if args.period is not None:
+        return _run_robot_sampled(args)
     _refuse_robot_period(args)
     args.method = args.method or "rk4"
     if args.disturbance is None:
@@ -426,6 +436,88 @@ def run(args: argparse.Namespace) -> int:
     payload.update(
         settings, diverged=False, delay=result.meta.get("delay", 0.0), compiled=result.meta.get("compiled")
     )
+    return _write_robot_outputs(args, result, payload, start)
+
+
+def _refuse_robot_period(args: argparse.Namespace) -> None:
+    """The options of ``--period`` without it (the robot's continuous track)."""
+    for name, value in (("--form", args.form), ("--delay-samples", args.delay_samples)):
+        if value is not None:
+            raise ConfigError(f"{name} is an option of the discrete controller: it needs --period T")
+    if args.method in _DISCRETISATIONS:
+        raise ConfigError(f"--method {args.method} discretises the controller: it needs --period T")
+
+
+def _check_robot_period_args(args: argparse.Namespace) -> None:
+    """The robot with ``--period``: the discrete DME-DA; refuse what it does not model."""
+    _finite("--period", args.period, 0.0, strict=True)
+    if args.method not in (None, *_DISCRETISATIONS):
+        raise ConfigError(
+            f"--method {args.method} with --period: the method is the controller's discretisation "
+            f"({', '.join(_DISCRETISATIONS)}); the plant runs fixed-step RK4 at --dt"
+        )
+    refused = (
+        (
+            "--controller " + str(args.controller),
+            args.controller != "dme-da",
+            "the discrete controller is DME-DA",
+        ),
+        ("--no-eso", bool(args.no_eso), "the discrete DME-DA always compensates with its ESO"),
+        ("--noise", bool(args.noise), "the discrete run has no measurement noise"),
+        ("--delay", bool(args.delay) or args.delay_signal is not None, "use --delay-samples N"),
+    )
+    for name, bad, why in refused:
+        if bad:
+            raise ConfigError(f"{name} is not an option of --period ({why})")
+
+
+def _run_robot_sampled(args: argparse.Namespace) -> int:
+    """The robot's ``track --period``: the discrete DME-DA held on the continuous plant."""
+    from ..models.discrete_robot import discretise_dme_da
+    from ..models.sampled_loop import samples_per_period
+    from ..models.sampled_robot import sampled_robot_result, simulate_sampled_robot
+
+    _check_robot_period_args(args)
+    if args.disturbance is None:
+        args.disturbance = _ROBOT_DISTURBANCE
+    method = args.method or "zoh"
+    args.method = "rk4"  # the plant's integrator, for the shared checks and settings
+    _check_args(args)
+    start = time.perf_counter()
+    config, reference, duration = _problem(args)
+    substeps = samples_per_period(args.period, args.dt)
+    loop = _loop(args, config, reference)
+    settings = _settings(args, config, reference, duration)
+    settings.update(
+        period=args.period,
+        discretisation=method,
+        form=args.form or "predictive",
+        delay_samples=args.delay_samples or 0,
+        torque_limit=args.torque_limit,
+    )
+    ctrl = discretise_dme_da(
+        args.period,
+        method,
+        settings["form"],
+        config=config,
+        torque_limit=args.torque_limit,
+        delay_samples=settings["delay_samples"],
+    )
+    try:
+        run = simulate_sampled_robot(loop, ctrl, duration, substeps=substeps, x0=loop.x0(args.initial_offset))
+    except DivergenceError as exc:
+        if not ctrl.observer.is_stable:
+            hint = f"the discrete ESO is unstable ({method} at --period {args.period:g} s): try --method zoh"
+            exc = DivergenceError(f"{exc}; {hint}", exc.t, exc.reason)
+        return _diverged(args, settings, exc, start)
+    result = sampled_robot_result(loop, ctrl, run, dict(settings))
+    payload: dict[str, Any] = dict(result.metrics.to_dict(), **settings, diverged=False)
+    payload["observer_stable"] = bool(ctrl.observer.is_stable)
+    return _write_robot_outputs(args, result, payload, start)
+
+
+def _write_robot_outputs(args: argparse.Namespace, result: Any, payload: dict, start: float) -> int:
+    """The robot track's figure, CSV and report."""
     if args.plot:
         result.plot(args.plot)
         payload["plot"] = str(args.plot)
@@ -435,23 +527,6 @@ def run(args: argparse.Namespace) -> int:
     payload["wall_time_s"] = time.perf_counter() - start
     emit(args, payload, lambda: _text(payload))
     return 0
-
-
-def _refuse_robot_period(args: argparse.Namespace) -> None:
-    """The robot's track has no sampled controller: refuse ``--period`` and its options."""
-    if args.period is not None:
-        raise ConfigError(
-            "--period is an option of a --model ADRC loop; the robot's track runs its DME-DA "
-            "controller in continuous time (its discrete form is in dmeda codegen)"
-        )
-    for name, value in (("--form", args.form), ("--delay-samples", args.delay_samples)):
-        if value is not None:
-            raise ConfigError(f"{name} is an option of --period (a --model ADRC loop)")
-    if args.method in _DISCRETISATIONS:
-        raise ConfigError(
-            f"--method {args.method} discretises the controller of --period (a --model ADRC loop); "
-            "the robot's are rk4, cvodes"
-        )
 
 
 def _check_period_args(args: argparse.Namespace) -> None:
