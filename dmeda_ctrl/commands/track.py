@@ -8,12 +8,17 @@ Examples::
     dmeda track --model cartpole --setpoint 0.5 --disturbance F:step:0.2 --csv run.csv --json
     dmeda track --model motor.py:motor --output theta --b0 50 --controller-bandwidth 20 \
         --setpoint 1 --disturbance load:square:0.1:2
+    dmeda track --model cartpole --setpoint 0.5 --period 0.01 --dt 2e-3 --method tustin
+    dmeda track --reference line --period 2e-3 --dt 1e-3 --delay-samples 1
 
 With ``--model`` other than ``robot`` (the default) the loop of the model
 (:func:`dmeda_ctrl.models.entry.resolve_model`) runs from its operating point with the
 reference stepped to ``--setpoint`` at t = 0 and a ``--disturbance NAME:KIND:AMPLITUDE[:PERIOD]``
 on one of its inputs (:func:`dmeda_ctrl.models.loop_run.simulate_loop`); the robot's own
 options (``--reference``, ``--controller``, the ESO gains ...) are options of the robot model.
+``--period T`` runs the controller in discrete time, held between samples on the continuous
+plant (:func:`dmeda_ctrl.models.sampled_loop.simulate_sampled_loop`; the robot's DME-DA:
+:func:`dmeda_ctrl.models.sampled_robot.simulate_sampled_robot`), with the same outputs.
 """
 
 from __future__ import annotations
@@ -197,8 +202,8 @@ def _add_period_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="T",
-        help="--model: run the ADRC controller discretely at sample period T [s], held between "
-        "samples (ZOH) on the continuous plant; --dt must divide T",
+        help="run the controller (a --model loop's ADRC, the robot's DME-DA) discretely at sample "
+        "period T [s], held between samples (ZOH) on the continuous plant; --dt must divide T",
     )
     parser.add_argument(
         "--form",
