@@ -399,6 +399,10 @@ def test_track_model_period_unstable_euler_observer_exits_1_without_files(cli, t
         ),
         (["--period", "0.01", "--no-eso"], "--no-eso is not an option of --period"),
         (["--period", "0"], "--period must be > 0"),
+        (
+            ["--period", "0.5", "--dt", "1e-5"],
+            "is 50000 steps of --dt 1e-05 s; the robot's sampled run takes at most",
+        ),
     ],
 )
 def test_track_period_bad_input_exits_2_one_line_nothing_written(cli, tmp_path, args, message):

@@ -52,6 +52,9 @@ _DEFAULT_MODEL_DURATION = 10.0
 #: ``--method`` values that discretise the controller (``--period``).
 _DISCRETISATIONS = ("zoh", "tustin", "euler")
 
+#: Most RK4 steps per sample of the robot's ``--period`` (:func:`~dmeda_ctrl.models.sampled_robot.robot_sample_function`).
+_MAX_ROBOT_SUBSTEPS = 10_000
+
 #: The robot's ``--disturbance`` when none is given (another model's default: no disturbance).
 _ROBOT_DISTURBANCE = "constant"
 
@@ -491,6 +494,11 @@ def _run_robot_sampled(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     config, reference, duration = _problem(args)
     substeps = samples_per_period(args.period, args.dt)
+    if substeps > _MAX_ROBOT_SUBSTEPS:  # the robot's sample unrolls its RK4 steps
+        raise ConfigError(
+            f"--period {args.period:g} s is {substeps} steps of --dt {args.dt:g} s; the robot's sampled "
+            f"run takes at most {_MAX_ROBOT_SUBSTEPS} per sample (use a larger --dt)"
+        )
     loop = _loop(args, config, reference)
     settings = _settings(args, config, reference, duration)
     settings.update(
