@@ -325,7 +325,6 @@ class _Wiring:
 
     rate: ca.Function
     signals: ca.Function  # (x, t, p, u) -> (u applied, command, disturbance, y, estimation)
-    n_estimation: int
 
 
 def disturbance_target(ml: Any, dist: InputDisturbance | None) -> tuple[str, int] | None:
@@ -398,7 +397,7 @@ def _wire(ml: Any, dist: InputDisturbance | None, target: tuple[str, int] | None
     signals = ca.Function(
         "loop_signals", [x, t, p, u], [ua, command, d, y, est], names, ["ua", "command", "d", "y", "est"]
     )
-    return _Wiring(rate, signals, int(est.numel()))
+    return _Wiring(rate, signals)
 
 
 # --------------------------------------------------------------------------- the run
@@ -457,25 +456,7 @@ def simulate_loop(
         [np.ones_like(x0), np.abs(x0), np.full_like(x0, max(abs(r0), abs(u[0]), amplitude))]
     )
     probe = check_run(wiring.rate, times, states, p, u, opts.state_bound * scale, loop.states.names, opts)
-    sig = [
-        np.asarray(v, dtype=float)
-        for v in wiring.signals.map(states.shape[0])(states.T, times[None, :], p, u)
-    ]
-    ua, command, dsig, y, est = (s.T for s in sig)
-    if not (np.isfinite(y).all() and np.isfinite(command).all()):
-        k = int(np.argmax(~(np.isfinite(y).all(axis=1) & np.isfinite(command).all(axis=1))))
-        fail(float(times[k]), "non-finite output", "check the model's output at this state")
-    est_arr = est if wiring.n_estimation else None
-    metrics = step_metrics(
-        times,
-        y[:, 0],
-        float(u[0]),
-        command[:, 0],
-        *((est_arr[:, 0], est_arr[:, 1]) if est_arr is not None else (None, None)),
-    )
-    return loop_result(
-        ml, times, states, y, ua, command[:, 0], dsig[:, 0], est_arr, metrics, disturbance, probe, float(u[0])
-    )
+    return loop_result(ml, times, states, wiring.signals, p, u, disturbance, probe)
 
 
 def check_times(ml: Any, duration: float, dt: float) -> tuple[int, float]:
@@ -499,6 +480,85 @@ def loop_result(
     ml: Any,
     times: np.ndarray,
     states: np.ndarray,
+    signals: ca.Function,
+    p: np.ndarray,
+    inputs: np.ndarray,
+    disturbance: InputDisturbance | None,
+    probe: Probe,
+    state_names: tuple[str, ...] | None = None,
+    extra: dict[str, Any] | None = None,
+) -> LoopSimulation:
+    """The :class:`LoopSimulation` of a checked run, continuous or sampled.
+
+    Parameters
+    ----------
+    ml : ModelLoop
+        The loop run.
+    times, states : ndarray
+        The grid (N,) and the run's states (N, n).
+    signals : casadi.Function
+        ``(x, t, p, u) -> (u applied, command, disturbance, y, estimation)`` at one sample.
+    p : ndarray
+        Parameters.
+    inputs : ndarray
+        The loop inputs ``u`` of *signals*: one vector (the reference first), or one column
+        per sample (n_u × N, the reference in row 0).
+    disturbance : InputDisturbance or None
+        The run's disturbance.
+    probe : Probe
+        The fixed-step checks made (:func:`~.loop_checks.check_run`).
+    state_names : tuple of str, optional
+        Names of the states' columns (default: the loop's).
+    extra : dict, optional
+        Further settings recorded in ``meta``.
+
+    Returns
+    -------
+    LoopSimulation
+
+    Raises
+    ------
+    DivergenceError
+        A non-finite output or command.
+    """
+    sig = [
+        np.asarray(v, dtype=float) for v in signals.map(states.shape[0])(states.T, times[None, :], p, inputs)
+    ]
+    ua, command, dsig, y, est = (s.T for s in sig)
+    if not (np.isfinite(y).all() and np.isfinite(command).all()):
+        k = int(np.argmax(~(np.isfinite(y).all(axis=1) & np.isfinite(command).all(axis=1))))
+        fail(float(times[k]), "non-finite output", "check the model's output at this state")
+    est_arr = est if est.shape[1] else None
+    setpoint = float(np.asarray(inputs, dtype=float).reshape(inputs.shape[0], -1)[0, 0])
+    metrics = step_metrics(
+        times,
+        y[:, 0],
+        setpoint,
+        command[:, 0],
+        *((est_arr[:, 0], est_arr[:, 1]) if est_arr is not None else (None, None)),
+    )
+    return _simulation(
+        ml,
+        times,
+        states,
+        y,
+        ua,
+        command[:, 0],
+        dsig[:, 0],
+        est_arr,
+        metrics,
+        disturbance,
+        probe,
+        setpoint,
+        state_names,
+        extra,
+    )
+
+
+def _simulation(
+    ml: Any,
+    times: np.ndarray,
+    states: np.ndarray,
     y: np.ndarray,
     ua: np.ndarray,
     command: np.ndarray,
@@ -508,10 +568,9 @@ def loop_result(
     disturbance: InputDisturbance | None,
     probe: Probe,
     setpoint: float,
-    state_names: tuple[str, ...] | None = None,
-    extra: dict[str, Any] | None = None,
+    state_names: tuple[str, ...] | None,
+    extra: dict[str, Any] | None,
 ) -> LoopSimulation:
-    """The :class:`LoopSimulation` of a run (continuous or sampled: its own state names, *extra* meta)."""
     loop = ml.loop
     state_names = list(loop.states.names if state_names is None else state_names)
     outs = unique_names(state_names, output_names(loop), "output")

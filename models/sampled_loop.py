@@ -33,8 +33,7 @@ from dmeda_ctrl.options import require_finite, require_positive
 from .adrc import ADRCLoop
 from .discrete_control import DiscreteController, discretise
 from .integrators import rk4_step
-from .loop_checks import check_run, fail
-from .loop_metrics import step_metrics
+from .loop_checks import check_run
 from .loop_run import InputDisturbance, LoopSimulation, check_times, disturbance_target, loop_result
 from .monitor import MonitorOptions
 
@@ -74,7 +73,7 @@ def samples_per_period(period: float, dt: float) -> int:
 
 
 def _functions(ml: Any, ctrl: DiscreteController, dist: InputDisturbance | None, m: int, dt: float):
-    """``sample(x, s, t_k, p, u) -> (x_next, s_next, x_steps, u_c)`` and the signals on the grid."""
+    """``sample(x, s, t_k, p, u) -> (x_next, s_next, x_steps, u_c)``, the held rate and signals, r(t, u)."""
     loop: ADRCLoop = ml.loop
     target = disturbance_target(ml, dist)
     plant = loop.states.group("plant")
@@ -109,11 +108,11 @@ def _functions(ml: Any, ctrl: DiscreteController, dist: InputDisturbance | None,
     y = ca.vertcat(x[j], uc, z[z.numel() - 1])  # output_layout: output, command, estimate
     est = ca.vertcat(z[z.numel() - 1] - (_y_rho(loop, x, xdot, j) - loop.b0 * uc), z[0] - x[j])
     signals = ca.Function("sampled_signals", [xc, t, p, w], [ua, uc, d, y, est])
-    return sample, held, signals
+    return sample, held, signals, ref
 
 
-def _explain(exc: DivergenceError, ctrl: DiscreteController) -> None:
-    """Re-raise a failed check of a sampled run with what the sample period may have done."""
+def _explained(exc: DivergenceError, ctrl: DiscreteController) -> DivergenceError:
+    """A failed check of a sampled run, its hint saying what the sample period may have done."""
     reason, hint = exc.reason, str(exc).split(f"{exc.reason}; ", 1)[-1]
     pole = float(np.max(np.abs(ctrl.observer.poles())))
     if pole >= 1.0:
@@ -123,7 +122,8 @@ def _explain(exc: DivergenceError, ctrl: DiscreteController) -> None:
         )
     else:
         hint = f"{hint}; or the sampled loop is unstable at --period {ctrl.period:g} s (try a shorter one)"
-    fail(float(exc.t), reason, hint)
+    t = float(exc.t)
+    return DivergenceError(f"diverged at t = {t:.6g} s: {reason}; {hint}", t=t, reason=reason)
 
 
 def _y_rho(loop: ADRCLoop, x: Any, xdot: Any, j: int) -> Any:
@@ -196,7 +196,7 @@ def simulate_sampled_loop(
     plant = loop.states.group("plant")
     x0, p = np.asarray(ml.x0, dtype=float), np.asarray(ml.p0, dtype=float)
     xp0, s0 = x0[: plant.size], ctrl.state_from_observer(x0[plant.size :])
-    sample, held, signals = _functions(ml, ctrl, disturbance, m, dt)
+    sample, held, signals, ref = _functions(ml, ctrl, disturbance, m, dt)
     run = sample.mapaccum("sampled_loop_run", K, [0, 1], [0, 1])
     t_k = np.arange(K) * float(period)
     _, s_all, x_all, uc = (np.asarray(v, dtype=float) for v in run(xp0, s0, t_k[None, :], p, u))
@@ -204,7 +204,8 @@ def simulate_sampled_loop(
     times = np.arange(n + 1) * dt
     ctrl_states = np.vstack([s0, s_all.T])  # s[k], k = 0 … K
     cmd = np.append(uc.ravel(), np.nan)
-    cmd[-1] = float(ctrl.ctrl_step(ctrl_states[-1], x_all[plant.index(loop.output), -1], u[0])[0])
+    y_end, r_end = x_all[plant.index(loop.output), -1], ref(times[-1], u)
+    cmd[-1] = float(ctrl.ctrl_step(ctrl_states[-1], y_end, r_end)[0])  # the next sample's command
     hold = np.minimum(np.arange(n + 1) // m, K)
     states = np.hstack([np.vstack([xp0, x_all.T]), ctrl_states[hold]])
     w = np.column_stack([np.tile(u, (n + 1, 1)), cmd[hold]])
@@ -217,13 +218,7 @@ def simulate_sampled_loop(
     try:
         probe = check_run(held, times, states, p, w, opts.state_bound * scale, names, opts)
     except DivergenceError as exc:
-        _explain(exc, ctrl)
-    sig = [np.asarray(v, dtype=float) for v in signals.map(n + 1)(states.T, times[None, :], p, w.T)]
-    ua, command, dsig, y, est = (s.T for s in sig)
-    if not (np.isfinite(y).all() and np.isfinite(command).all()):
-        k = int(np.argmax(~(np.isfinite(y).all(axis=1) & np.isfinite(command).all(axis=1))))
-        fail(float(times[k]), "non-finite output", "check the model's output at this state")
-    metrics = step_metrics(times, y[:, 0], float(u[0]), command[:, 0], est[:, 0], est[:, 1])
+        raise _explained(exc, ctrl) from None
     extra = {
         "period": float(period),
         "discretisation": ctrl.observer.method,
@@ -231,19 +226,4 @@ def simulate_sampled_loop(
         "delay_samples": ctrl.options.delay_samples,
         "observer_poles_max": float(np.max(np.abs(ctrl.observer.poles()))),
     }
-    return loop_result(
-        ml,
-        times,
-        states,
-        y,
-        ua,
-        command[:, 0],
-        dsig[:, 0],
-        est,
-        metrics,
-        disturbance,
-        probe,
-        float(u[0]),
-        state_names=names,
-        extra=extra,
-    )
+    return loop_result(ml, times, states, signals, p, w.T, disturbance, probe, state_names=names, extra=extra)
