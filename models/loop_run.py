@@ -572,10 +572,10 @@ def _simulation(
     extra: dict[str, Any] | None,
 ) -> LoopSimulation:
     loop = ml.loop
-    state_names = list(loop.states.names if state_names is None else state_names)
-    outs = unique_names(state_names, output_names(loop), "output")
-    ins = unique_names(state_names + outs, loop.inputs.names, "input")
-    names = state_names + outs + ins
+    states_named: list[str] = list(loop.states.names if state_names is None else state_names)
+    outs = unique_names(states_named, output_names(loop), "output")
+    ins = unique_names(states_named + outs, loop.inputs.names, "input")
+    names = states_named + outs + ins
     if disturbance is not None:
         names += unique_names(names, [f"{disturbance.name}_disturbance"], "signal")
     meta = {
@@ -592,7 +592,7 @@ def _simulation(
         "checks": probe.count,
         "max_dt_rho": probe.max_dt_rho,
         "max_step_error": probe.max_step_error,
-        "state_names": tuple(state_names),
+        "state_names": tuple(states_named),
         **(extra or {}),
     }
     return LoopSimulation(

@@ -122,7 +122,7 @@ def _explained(exc: DivergenceError, ctrl: DiscreteController) -> DivergenceErro
         )
     else:
         hint = f"{hint}; or the sampled loop is unstable at --period {ctrl.period:g} s (try a shorter one)"
-    t = float(exc.t)
+    t = float(exc.t if exc.t is not None else 0.0)
     return DivergenceError(f"diverged at t = {t:.6g} s: {reason}; {hint}", t=t, reason=reason)
 
 
