@@ -22,18 +22,24 @@ def msd() -> ModelLoop:
     return _msd()
 
 
-def test_small_period_converges_to_the_continuous_run_first_order(msd):
-    d = InputDisturbance.parse("F:step:0.5")
+@pytest.mark.parametrize(
+    "spec",
+    # the control input (an actuator disturbance), a plant input the controller does not drive,
+    # the reference (sampled by the controller)
+    ["F:step:0.5", "F:square:0.3:0.5", "load:sine:0.5:1", "pos_ref:square:0.2:1"],
+)
+def test_small_period_converges_to_the_continuous_run_first_order(msd, spec):
+    d = InputDisturbance.parse(spec)
     cont = simulate_loop(msd, 3.0, DT, setpoint=1.0, disturbance=d)
     errors = []
     for period in (0.008, 0.004, 0.002):
         run = simulate_sampled_loop(msd, 3.0, DT, period, setpoint=1.0, disturbance=d)
         assert run.t.shape == cont.t.shape and np.array_equal(run.t, cont.t)
         errors.append(float(np.max(np.abs(run.outputs[:, 0] - cont.outputs[:, 0]))))
-        # tolerance: the ZOH's half-sample delay, first order in T (measured 0.56 T for a unit step)
+        # tolerance: the ZOH's half-sample delay, first order in T (measured 0.55–0.64 T, unit step)
         assert errors[-1] <= 1.0 * period
         assert run.metrics.iae == pytest.approx(cont.metrics.iae, abs=1.0 * period)
-    # halving T halves the error (first order): ratios measured 2.02, 2.01
+    # halving T halves the error (first order): ratios measured 2.01–2.02
     for big, small in zip(errors, errors[1:]):
         assert 1.8 <= big / small <= 2.2
 
