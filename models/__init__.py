@@ -17,6 +17,7 @@ operating_point  the closed loop's equilibrium from the plant's, trim
 builtin      built-in example models (the cart-pole)
 adrc_parts   an ADRC loop's plant inputs and its controller alone (FMU export)
 loop_run     any loop's set-point step and input disturbance (``track --model``)
+sampled_loop the same with the discrete ADRC controller held between samples (``--period``)
 loop_checks  the divergence checks of a loop run (bounds, RK4 region, step doubling)
 loop_metrics step-response metrics of any loop (rise/settling time, overshoot, IAE/ITAE)
 kinematic    Kanayama kinematic controller and its exact time derivative (paper Eq. 12)
@@ -71,6 +72,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "user_model": ("NamedModel", "named_model", "ControllerSpec", "load_model_config"),
     "adrc_parts": ("ControllerAlone", "controller_alone", "plant_inputs"),
     "loop_run": ("InputDisturbance", "LoopSimulation", "simulate_loop"),
+    "sampled_loop": ("simulate_sampled_loop", "samples_per_period"),
     "loop_metrics": ("StepMetrics", "step_metrics"),
     "reference": (
         "REFERENCE_NAMES",
