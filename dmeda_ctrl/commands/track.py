@@ -25,8 +25,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
-import sys
 import time
 from typing import Any
 
@@ -38,20 +36,16 @@ from . import config_from_args
 from .model_options import (
     RobotOption,
     add_model_arguments,
-    check_robot_options,
     is_robot_args,
     model_from_args,
 )
+from .track_model import DISCRETISATIONS, check_period_args, run_model
+from .track_model import diverged as _diverged
+from .track_model import finite as _finite
 
 HELP = "simulate closed-loop trajectory tracking (DME-DA or a baseline) and report the errors"
 
 _DEFAULT_DURATION = 30.0
-#: Simulated time of a ``--model`` loop without ``--duration`` [s].
-_DEFAULT_MODEL_DURATION = 10.0
-
-#: ``--method`` values that discretise the controller (``--period``).
-_DISCRETISATIONS = ("zoh", "tustin", "euler")
-
 #: Most RK4 steps per sample of the robot's ``--period`` (:func:`~dmeda_ctrl.models.sampled_robot.robot_sample_function`).
 _MAX_ROBOT_SUBSTEPS = 10_000
 
@@ -178,7 +172,7 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--method",
-        choices=("rk4", "cvodes", *_DISCRETISATIONS),
+        choices=("rk4", "cvodes", *DISCRETISATIONS),
         default=None,
         help="robot: rk4 compiled fixed step (fast, default) or cvodes adaptive (accurate); "
         "with --period: the controller's discretisation zoh (default), tustin or euler",
@@ -221,15 +215,6 @@ def _add_period_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="with --period: computation delay of N samples (default 0)",
     )
-
-
-def _finite(name: str, value: float | None, low: float | None = None, strict: bool = False) -> None:
-    if value is None:
-        return
-    if not math.isfinite(value):
-        raise ConfigError(f"{name} must be finite, got {value!r}")
-    if low is not None and (value <= low if strict else value < low):
-        raise ConfigError(f"{name} must be {'>' if strict else '>='} {low:g}, got {value!r}")
 
 
 def _reference_duration(spec: str) -> float | None:
@@ -397,16 +382,6 @@ def _settings(args: argparse.Namespace, config, reference, duration: float) -> d
     )
 
 
-def _diverged(args: argparse.Namespace, settings: dict, exc: DivergenceError, start: float) -> int:
-    """Exit 1 for a diverged run: one line on stderr, the JSON (``"diverged": true``), no files."""
-    failed = dict(settings, diverged=True, reason=exc.reason, diverged_at_s=exc.t, error=str(exc))
-    failed["wall_time_s"] = time.perf_counter() - start
-    if getattr(args, "json", False):
-        emit(args, failed)
-    sys.stderr.write(f"dmeda track: error: {exc}\n")
-    return 1
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the tracking simulation and report the metrics.
 
@@ -416,12 +391,12 @@ def run(args: argparse.Namespace) -> int:
     runs :func:`_run_model`.
     """
     if not is_robot_args(args):
-        return _run_model(args)
+        return run_model(args)
     if getattr(args, "setpoint", None) is not None:
         raise ConfigError("--setpoint is an option of a --model loop; the robot follows --reference")
+    check_period_args(args)
     if args.period is not None:
         return _run_robot_sampled(args)
-    _refuse_robot_period(args)
     args.method = args.method or "rk4"
     if args.disturbance is None:
         args.disturbance = _ROBOT_DISTURBANCE
@@ -447,23 +422,8 @@ def run(args: argparse.Namespace) -> int:
     return _write_robot_outputs(args, result, payload, start)
 
 
-def _refuse_robot_period(args: argparse.Namespace) -> None:
-    """The options of ``--period`` without it (the robot's continuous track)."""
-    for name, value in (("--form", args.form), ("--delay-samples", args.delay_samples)):
-        if value is not None:
-            raise ConfigError(f"{name} is an option of the discrete controller: it needs --period T")
-    if args.method in _DISCRETISATIONS:
-        raise ConfigError(f"--method {args.method} discretises the controller: it needs --period T")
-
-
 def _check_robot_period_args(args: argparse.Namespace) -> None:
     """The robot with ``--period``: the discrete DME-DA; refuse what it does not model."""
-    _finite("--period", args.period, 0.0, strict=True)
-    if args.method not in (None, *_DISCRETISATIONS):
-        raise ConfigError(
-            f"--method {args.method} with --period: the method is the controller's discretisation "
-            f"({', '.join(_DISCRETISATIONS)}); the plant runs fixed-step RK4 at --dt"
-        )
     refused = (
         (
             "--controller " + str(args.controller),
@@ -539,113 +499,4 @@ def _write_robot_outputs(args: argparse.Namespace, result: Any, payload: dict, s
         payload["csv"] = str(args.csv)
     payload["wall_time_s"] = time.perf_counter() - start
     emit(args, payload, lambda: _text(payload))
-    return 0
-
-
-def _check_period_args(args: argparse.Namespace) -> None:
-    """--period's method, form and delay: given together, and a discretisation as the method."""
-    if args.period is None:
-        for name, value in (("--form", args.form), ("--delay-samples", args.delay_samples)):
-            if value is not None:
-                raise ConfigError(f"{name} is an option of the discrete controller: it needs --period T")
-        if args.method in _DISCRETISATIONS:
-            raise ConfigError(f"--method {args.method} discretises the controller: it needs --period T")
-        return
-    _finite("--period", args.period, 0.0, strict=True)
-    if args.method not in (None, *_DISCRETISATIONS):
-        raise ConfigError(
-            f"--method {args.method} with --period: the method is the controller's discretisation "
-            f"({', '.join(_DISCRETISATIONS)}); the plant runs fixed-step RK4 at --dt"
-        )
-
-
-def _check_model_args(args: argparse.Namespace) -> float:
-    """Refuse the robot's options with another model; the simulated time."""
-    check_robot_options(args)
-    _check_period_args(args)
-    if args.period is None and args.method not in (None, "rk4"):
-        raise ConfigError(
-            f"--method {args.method} is an option of the robot model (--model robot), not of {args.model}: "
-            "a --model loop runs fixed-step RK4 (--dt)"
-        )
-    _finite("--duration", args.duration, 0.0, strict=True)
-    _finite("--dt", args.dt, 0.0, strict=True)
-    _finite("--setpoint", args.setpoint)
-    return _DEFAULT_MODEL_DURATION if args.duration is None else float(args.duration)
-
-
-def _model_text(payload: dict) -> str:
-    def fmt(key: str, unit: str = "") -> str:
-        v = payload.get(key)
-        return "n/a" if v is None else f"{v:.6g}{unit}"
-
-    head = (
-        f"{payload['model']}: {payload['output']} to set-point {payload['setpoint']:g} for "
-        f"{payload['duration']:g} s (disturbance {payload['disturbance'] or 'none'})"
-    )
-    lines = [
-        head,
-        f"rise time          {fmt('rise_time_s', ' s')}",
-        f"settling time (2%) {fmt('settling_time_s', ' s')}",
-        f"overshoot          {fmt('overshoot_percent', ' %')}",
-        f"IAE / ITAE         {fmt('iae')} / {fmt('itae')}",
-        f"control effort     {fmt('control_effort')} (peak {fmt('control_peak')})",
-        f"estimation error   {fmt('estimation_error_max')} (peak, total disturbance)",
-    ]
-    if payload.get("period") is not None:
-        lines.insert(
-            1,
-            f"discrete controller: {payload['discretisation']} {payload['form']} observer at T = "
-            f"{payload['period']:g} s, delay {payload['delay_samples']} samples "
-            f"(largest observer |pole| {payload['observer_poles_max']:.4g})",
-        )
-    return "\n".join(lines + [f"{k}: {payload[k]}" for k in ("plot", "csv") if payload.get(k)])
-
-
-def _run_model(args: argparse.Namespace) -> int:
-    """``track --model``: the loop's step response with a disturbance (:mod:`~dmeda_ctrl.models.loop_run`)."""
-    from ..models.loop_run import InputDisturbance, simulate_loop
-    from ..models.sampled_loop import simulate_sampled_loop
-
-    duration = _check_model_args(args)
-    given = args.disturbance not in (None, "none")
-    disturbance = InputDisturbance.parse(args.disturbance) if given else None
-    start = time.perf_counter()
-    ml = model_from_args(args)
-    settings = dict(
-        model=ml.name, setpoint=args.setpoint, disturbance=args.disturbance, duration=duration, dt=args.dt
-    )
-    if args.period is not None:
-        settings.update(
-            period=args.period,
-            discretisation=args.method or "zoh",
-            form=args.form or "predictive",
-            delay_samples=args.delay_samples or 0,
-        )
-    try:
-        if args.period is None:
-            result = simulate_loop(ml, duration, args.dt, setpoint=args.setpoint, disturbance=disturbance)
-        else:
-            result = simulate_sampled_loop(
-                ml,
-                duration,
-                args.dt,
-                args.period,
-                method=settings["discretisation"],
-                form=settings["form"],
-                delay_samples=settings["delay_samples"],
-                setpoint=args.setpoint,
-                disturbance=disturbance,
-            )
-    except DivergenceError as exc:
-        return _diverged(args, settings, exc, start)
-    payload: dict[str, Any] = dict(result.to_dict(), diverged=False)
-    if args.plot:
-        result.plot(args.plot)
-        payload["plot"] = str(args.plot)
-    if args.csv:
-        result.save_csv(args.csv)
-        payload["csv"] = str(args.csv)
-    payload["wall_time_s"] = time.perf_counter() - start
-    emit(args, payload, lambda: _model_text(payload))
     return 0
