@@ -28,6 +28,7 @@ import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.errors import DivergenceError, ModelError
+from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import require_finite, require_positive
 
 from .adrc import ADRCLoop
@@ -189,11 +190,13 @@ def simulate_sampled_loop(
         raise ModelError(f"--duration {duration:g} s is shorter than one sample (--period {period:g} s)")
     loop, opts = ml.loop, options or MonitorOptions()
     ctrl = discretise(loop, float(period), method, form, delay_samples=delay_samples)
+    plant = loop.states.group("plant")
+    width = plant.size + ctrl.n_state + loop.inputs.size + loop.outputs.numel_out(0) + 3
+    check_limit("samples", (K * m + 1) * width, f"the sampled simulation of {K} samples of {m} steps")
     u = np.array(ml.u0, dtype=float)
     r0 = float(u[0])
     if setpoint is not None:
         u[0] = require_finite("--setpoint", setpoint, ModelError)
-    plant = loop.states.group("plant")
     x0, p = np.asarray(ml.x0, dtype=float), np.asarray(ml.p0, dtype=float)
     xp0, s0 = x0[: plant.size], ctrl.state_from_observer(x0[plant.size :])
     sample, held, signals, ref = _functions(ml, ctrl, disturbance, m, dt)

@@ -111,3 +111,13 @@ def test_samples_per_period():
     assert samples_per_period(0.01, 1e-3) == 10 and samples_per_period(0.003, 1e-3) == 3
     with pytest.raises(ModelError, match="T / dt = 0.5"):
         samples_per_period(5e-4, 1e-3)
+
+
+def test_the_sample_limit_counts_the_controller_state(msd, monkeypatch):
+    """64 samples of delay: 77 columns a row against the continuous run's 13 (limit 5000, 101 rows)."""
+    from dmeda_ctrl.errors import LimitError
+
+    monkeypatch.setenv("DMEDA_MAX_SAMPLES", "5000")
+    simulate_loop(msd, 0.1, DT, setpoint=1.0)  # 1313 values
+    with pytest.raises(LimitError, match="the sampled simulation of 100 samples of 1 steps"):
+        simulate_sampled_loop(msd, 0.1, DT, DT, delay_samples=64, setpoint=1.0)
