@@ -338,11 +338,13 @@ def test_track_model_period_converges_to_the_continuous_run_and_csv_equals_the_l
 
     cont, samp = tmp_path / "c.csv", tmp_path / "s.csv"
     proc_c = cli(*_track_period_args(cont))
-    proc_s = cli(*_track_period_args(samp, "--period", "0.004", "--method", "tustin"))
+    png = tmp_path / "s.png"
+    proc_s = cli(*_track_period_args(samp, "--period", "0.004", "--method", "tustin", "--plot", str(png)))
     assert proc_c.returncode == 0 and proc_s.returncode == 0, proc_s.stderr
     dc, ds = json.loads(proc_c.stdout), json.loads(proc_s.stdout)
     assert ds["period"] == 0.004 and ds["discretisation"] == "tustin" and ds["form"] == "predictive"
     assert ds["delay_samples"] == 0 and ds["diverged"] is False and 0 < ds["observer_poles_max"] < 1
+    assert png.stat().st_size > 10_000
     assert set(dc) - {"plot", "csv"} <= set(ds)  # the same report, plus the sampling's keys
     tc = np.genfromtxt(cont, delimiter=",", names=True)
     ts = np.genfromtxt(samp, delimiter=",", names=True)
