@@ -290,9 +290,11 @@ class LoopSimulation:
         for ax in axes:
             ax.grid(True, alpha=0.3)
             ax.legend(loc="best", fontsize=8)
+        sampled = self.meta.get("period")
         fig.suptitle(
             f"{self.meta['model']}: set-point {self.meta['setpoint']:g}, disturbance "
             f"{self.meta['disturbance'] or 'none'}"
+            + ("" if sampled is None else f", {self.meta['discretisation']} controller at T = {sampled:g} s")
         )
         if path is not None:
             save_figure(fig, path)
