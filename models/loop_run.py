@@ -290,9 +290,11 @@ class LoopSimulation:
         for ax in axes:
             ax.grid(True, alpha=0.3)
             ax.legend(loc="best", fontsize=8)
+        sampled = self.meta.get("period")
         fig.suptitle(
             f"{self.meta['model']}: set-point {self.meta['setpoint']:g}, disturbance "
             f"{self.meta['disturbance'] or 'none'}"
+            + ("" if sampled is None else f", {self.meta['discretisation']} controller at T = {sampled:g} s")
         )
         if path is not None:
             save_figure(fig, path)
@@ -311,7 +313,7 @@ class LoopSimulation:
 
 
 # --------------------------------------------------------------------------- the loop's pieces
-def _output_names(loop: Any) -> tuple[str, ...]:
+def output_names(loop: Any) -> tuple[str, ...]:
     lay = getattr(loop, "output_layout", None)
     n = loop.outputs.numel_out(0)
     if lay is not None and getattr(lay, "size", None) == n:
@@ -325,10 +327,9 @@ class _Wiring:
 
     rate: ca.Function
     signals: ca.Function  # (x, t, p, u) -> (u applied, command, disturbance, y, estimation)
-    n_estimation: int
 
 
-def _disturbance_target(ml: Any, dist: InputDisturbance | None) -> tuple[str, int] | None:
+def disturbance_target(ml: Any, dist: InputDisturbance | None) -> tuple[str, int] | None:
     """("input" | "control", index) of the disturbed input."""
     if dist is None:
         return None
@@ -398,7 +399,7 @@ def _wire(ml: Any, dist: InputDisturbance | None, target: tuple[str, int] | None
     signals = ca.Function(
         "loop_signals", [x, t, p, u], [ua, command, d, y, est], names, ["ua", "command", "d", "y", "est"]
     )
-    return _Wiring(rate, signals, int(est.numel()))
+    return _Wiring(rate, signals)
 
 
 # --------------------------------------------------------------------------- the run
@@ -439,13 +440,13 @@ def simulate_loop(
     DivergenceError
         A non-finite or unbounded state, or a failed fixed-step check.
     """
-    steps, h = _check_times(ml, duration, dt)
+    steps, h = check_times(ml, duration, dt)
     loop, opts = ml.loop, options or MonitorOptions()
     u = np.array(ml.u0, dtype=float)
     r0 = float(u[0])
     if setpoint is not None:
         u[0] = require_finite("--setpoint", setpoint, ModelError)
-    target = _disturbance_target(ml, disturbance)
+    target = disturbance_target(ml, disturbance)
     wiring = _wire(ml, disturbance, target)
     x0, p = np.asarray(ml.x0, dtype=float), np.asarray(ml.p0, dtype=float)
     times = np.arange(steps + 1) * h
@@ -457,28 +458,10 @@ def simulate_loop(
         [np.ones_like(x0), np.abs(x0), np.full_like(x0, max(abs(r0), abs(u[0]), amplitude))]
     )
     probe = check_run(wiring.rate, times, states, p, u, opts.state_bound * scale, loop.states.names, opts)
-    sig = [
-        np.asarray(v, dtype=float)
-        for v in wiring.signals.map(states.shape[0])(states.T, times[None, :], p, u)
-    ]
-    ua, command, dsig, y, est = (s.T for s in sig)
-    if not (np.isfinite(y).all() and np.isfinite(command).all()):
-        k = int(np.argmax(~(np.isfinite(y).all(axis=1) & np.isfinite(command).all(axis=1))))
-        fail(float(times[k]), "non-finite output", "check the model's output at this state")
-    est_arr = est if wiring.n_estimation else None
-    metrics = step_metrics(
-        times,
-        y[:, 0],
-        float(u[0]),
-        command[:, 0],
-        *((est_arr[:, 0], est_arr[:, 1]) if est_arr is not None else (None, None)),
-    )
-    return _result(
-        ml, times, states, y, ua, command[:, 0], dsig[:, 0], est_arr, metrics, disturbance, probe, float(u[0])
-    )
+    return loop_result(ml, times, states, wiring.signals, p, u, disturbance, probe)
 
 
-def _check_times(ml: Any, duration: float, dt: float) -> tuple[int, float]:
+def check_times(ml: Any, duration: float, dt: float) -> tuple[int, float]:
     """(steps, dt) of a run, refused before any work: not the robot, bad times, the sample limit."""
     if getattr(ml, "is_robot", False) or getattr(ml, "loop", None) is None:
         raise ModelError("simulate_loop runs a --model loop; the robot has its own simulate()")
@@ -495,7 +478,86 @@ def _check_times(ml: Any, duration: float, dt: float) -> tuple[int, float]:
     return steps, h
 
 
-def _result(
+def loop_result(
+    ml: Any,
+    times: np.ndarray,
+    states: np.ndarray,
+    signals: ca.Function,
+    p: np.ndarray,
+    inputs: np.ndarray,
+    disturbance: InputDisturbance | None,
+    probe: Probe,
+    state_names: tuple[str, ...] | None = None,
+    extra: dict[str, Any] | None = None,
+) -> LoopSimulation:
+    """The :class:`LoopSimulation` of a checked run, continuous or sampled.
+
+    Parameters
+    ----------
+    ml : ModelLoop
+        The loop run.
+    times, states : ndarray
+        The grid (N,) and the run's states (N, n).
+    signals : casadi.Function
+        ``(x, t, p, u) -> (u applied, command, disturbance, y, estimation)`` at one sample.
+    p : ndarray
+        Parameters.
+    inputs : ndarray
+        The loop inputs ``u`` of *signals*: one vector (the reference first), or one column
+        per sample (n_u × N, the reference in row 0).
+    disturbance : InputDisturbance or None
+        The run's disturbance.
+    probe : Probe
+        The fixed-step checks made (:func:`~.loop_checks.check_run`).
+    state_names : tuple of str, optional
+        Names of the states' columns (default: the loop's).
+    extra : dict, optional
+        Further settings recorded in ``meta``.
+
+    Returns
+    -------
+    LoopSimulation
+
+    Raises
+    ------
+    DivergenceError
+        A non-finite output or command.
+    """
+    sig = [
+        np.asarray(v, dtype=float) for v in signals.map(states.shape[0])(states.T, times[None, :], p, inputs)
+    ]
+    ua, command, dsig, y, est = (s.T for s in sig)
+    if not (np.isfinite(y).all() and np.isfinite(command).all()):
+        k = int(np.argmax(~(np.isfinite(y).all(axis=1) & np.isfinite(command).all(axis=1))))
+        fail(float(times[k]), "non-finite output", "check the model's output at this state")
+    est_arr = est if est.shape[1] else None
+    setpoint = float(np.asarray(inputs, dtype=float).reshape(inputs.shape[0], -1)[0, 0])
+    metrics = step_metrics(
+        times,
+        y[:, 0],
+        setpoint,
+        command[:, 0],
+        *((est_arr[:, 0], est_arr[:, 1]) if est_arr is not None else (None, None)),
+    )
+    return _simulation(
+        ml,
+        times,
+        states,
+        y,
+        ua,
+        command[:, 0],
+        dsig[:, 0],
+        est_arr,
+        metrics,
+        disturbance,
+        probe,
+        setpoint,
+        state_names,
+        extra,
+    )
+
+
+def _simulation(
     ml: Any,
     times: np.ndarray,
     states: np.ndarray,
@@ -508,17 +570,19 @@ def _result(
     disturbance: InputDisturbance | None,
     probe: Probe,
     setpoint: float,
+    state_names: tuple[str, ...] | None,
+    extra: dict[str, Any] | None,
 ) -> LoopSimulation:
     loop = ml.loop
-    state_names = list(loop.states.names)
-    outs = unique_names(state_names, _output_names(loop), "output")
-    ins = unique_names(state_names + outs, loop.inputs.names, "input")
-    names = state_names + outs + ins
+    states_named: list[str] = list(loop.states.names if state_names is None else state_names)
+    outs = unique_names(states_named, output_names(loop), "output")
+    ins = unique_names(states_named + outs, loop.inputs.names, "input")
+    names = states_named + outs + ins
     if disturbance is not None:
         names += unique_names(names, [f"{disturbance.name}_disturbance"], "signal")
     meta = {
         "model": ml.name,
-        "output": _output_names(loop)[0],
+        "output": output_names(loop)[0],
         "reference": loop.inputs.names[0],
         "control_input": ml.control_inputs[0],
         "setpoint": setpoint,
@@ -530,7 +594,8 @@ def _result(
         "checks": probe.count,
         "max_dt_rho": probe.max_dt_rho,
         "max_step_error": probe.max_step_error,
-        "state_names": tuple(state_names),
+        "state_names": tuple(states_named),
+        **(extra or {}),
     }
     return LoopSimulation(
         t=times,

@@ -345,3 +345,127 @@ def test_a_short_run_on_a_long_reference_file_tracks_its_window(cli, tmp_path):
     long, window = (json.loads(p.stdout) for p in runs)
     for key in KEYS:
         assert long[key] == window[key], key
+
+
+def _track_period_args(csv, *extra):
+    base = ["track", "--model", "cartpole", "--setpoint", "0.5", "--disturbance", "F:step:0.2"]
+    return [*base, "--duration", "3", "--dt", "2e-3", "--csv", str(csv), "--json", *extra]
+
+
+def test_track_model_period_converges_to_the_continuous_run_and_csv_equals_the_library(cli, tmp_path):
+    from dmeda_ctrl.models.entry import resolve_model
+    from dmeda_ctrl.models.loop_run import InputDisturbance
+    from dmeda_ctrl.models.sampled_loop import simulate_sampled_loop
+
+    cont, samp = tmp_path / "c.csv", tmp_path / "s.csv"
+    proc_c = cli(*_track_period_args(cont))
+    png = tmp_path / "s.png"
+    proc_s = cli(*_track_period_args(samp, "--period", "0.004", "--method", "tustin", "--plot", str(png)))
+    assert proc_c.returncode == 0 and proc_s.returncode == 0, proc_s.stderr
+    dc, ds = json.loads(proc_c.stdout), json.loads(proc_s.stdout)
+    assert ds["period"] == 0.004 and ds["discretisation"] == "tustin" and ds["form"] == "predictive"
+    assert ds["delay_samples"] == 0 and ds["diverged"] is False and 0 < ds["observer_poles_max"] < 1
+    assert png.stat().st_size > 10_000
+    assert set(dc) - {"plot", "csv"} <= set(ds)  # the same report, plus the sampling's keys
+    tc = np.genfromtxt(cont, delimiter=",", names=True)
+    ts = np.genfromtxt(samp, delimiter=",", names=True)
+    assert tc.size == ts.size == 1501 and np.array_equal(tc["time"], ts["time"])
+    # first order in T: max |x_sampled − x_continuous| measured 0.18·T (zoh and tustin alike)
+    assert np.max(np.abs(ts["x"] - tc["x"])) <= 0.5 * 0.004
+    assert ds["iae"] == pytest.approx(dc["iae"], abs=1.0 * 0.004)
+    lib = simulate_sampled_loop(
+        resolve_model("cartpole"),
+        3.0,
+        2e-3,
+        0.004,
+        method="tustin",
+        setpoint=0.5,
+        disturbance=InputDisturbance.parse("F:step:0.2"),
+    )
+    assert ts.dtype.names == ("time", *lib.columns_names)
+    for name, column in lib.columns().items():
+        np.testing.assert_allclose(ts[name], column, rtol=1e-11, atol=1e-300)  # %.12g in the CSV
+
+
+def test_track_model_period_unstable_euler_observer_exits_1_without_files(cli, tmp_path):
+    csv, png = tmp_path / "s.csv", tmp_path / "s.png"
+    # the cart-pole's ω_o = 8 rad/s: forward Euler's poles 1 − ω_o T = −1.4 at T = 0.3 s
+    proc = cli(*_track_period_args(csv, "--period", "0.3", "--method", "euler", "--plot", str(png)))
+    assert proc.returncode == 1
+    data = json.loads(proc.stdout)
+    assert data["diverged"] is True and data["period"] == 0.3 and data["discretisation"] == "euler"
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and "the discrete observer is unstable (largest |pole| 1.4 >= 1" in err[0]
+    assert not csv.exists() and not png.exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--model", "cartpole", "--period", "0.0025"], "--dt 0.001 s must divide --period 0.0025 s"),
+        (["--model", "cartpole", "--period", "-1"], "--period must be > 0"),
+        (["--model", "cartpole", "--period", "2"], "shorter than one sample"),
+        (["--model", "cartpole", "--period", "0.01", "--method", "cvodes"], "--method cvodes with --period"),
+        (["--model", "cartpole", "--method", "euler"], "--method euler discretises the controller"),
+        (["--model", "cartpole", "--form", "current"], "--form is an option of the discrete controller"),
+        (["--model", "cartpole", "--delay-samples", "1"], "--delay-samples is an option of the discrete"),
+        (["--model", "cartpole", "--period", "0.01", "--delay-samples", "65"], "delay_samples"),
+        (["--method", "zoh"], "--method zoh discretises the controller: it needs --period T"),
+        (["--form", "current"], "--form is an option of the discrete controller: it needs --period"),
+        (["--period", "0.01", "--dt", "3e-3"], "--dt 0.003 s must divide --period 0.01 s"),
+        (["--period", "0.01", "--method", "rk4"], "--method rk4 with --period"),
+        (["--period", "0.01", "--controller", "pso-ga-pid"], "--controller pso-ga-pid is not an option of"),
+        (["--period", "0.01", "--noise", "0.1"], "--noise is not an option of --period"),
+        (
+            ["--period", "0.01", "--delay", "0.1"],
+            "--delay is not an option of --period (use --delay-samples N)",
+        ),
+        (["--period", "0.01", "--no-eso"], "--no-eso is not an option of --period"),
+        (["--period", "0"], "--period must be > 0"),
+        (
+            ["--period", "0.5", "--dt", "1e-5"],
+            "is 50000 steps of --dt 1e-05 s; the robot's sampled run takes at most",
+        ),
+    ],
+)
+def test_track_period_bad_input_exits_2_one_line_nothing_written(cli, tmp_path, args, message):
+    csv = tmp_path / "m.csv"
+    proc = cli("track", "--duration", "1", *args, "--csv", str(csv))
+    err = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(err) == 1 and message in err[0], proc.stderr
+    assert proc.stdout == "" and not csv.exists()
+
+
+def test_track_robot_period_converges_to_the_continuous_track_and_csv_equals_the_library(cli, tmp_path):
+    from dmeda_ctrl.models.closed_loop import closed_loop
+    from dmeda_ctrl.models.discrete_robot import discretise_dme_da
+    from dmeda_ctrl.models.sampled_robot import sampled_robot_result, simulate_sampled_robot
+
+    runs = {}
+    for name, extra in (("c", []), ("s", ["--period", "2e-3"])):
+        csv = tmp_path / f"{name}.csv"
+        proc = cli("track", "--duration", "3", "--dt", "2e-3", "--csv", str(csv), "--json", *extra)
+        assert proc.returncode == 0, proc.stderr
+        runs[name] = (json.loads(proc.stdout), np.genfromtxt(csv, delimiter=",", names=True))
+    (dc, tc), (ds, ts) = runs["c"], runs["s"]
+    assert ds["period"] == 2e-3 and ds["discretisation"] == "zoh" and ds["observer_stable"] is True
+    assert set(KEYS) <= set(ds) and tc.dtype.names == ts.dtype.names and tc.size == ts.size == 1501
+    # first order in T: positions measured 1.3e-5 m apart at T = 2 ms (6.5e-6 at 1 ms)
+    assert np.max(np.hypot(ts["x"] - tc["x"], ts["y"] - tc["y"])) <= 3e-5
+    assert ds["position_error_max"] == pytest.approx(dc["position_error_max"], rel=0.1)
+    loop = closed_loop(reference="circle")
+    ctrl = discretise_dme_da(2e-3, config=loop.config)
+    lib = sampled_robot_result(loop, ctrl, simulate_sampled_robot(loop, ctrl, 3.0, substeps=1), {})
+    for name, column in lib.columns().items():
+        np.testing.assert_allclose(ts[name], column, rtol=1e-9, atol=1e-300)  # %.10g in the CSV
+    assert np.all(ts["tau_r"][:-1] == ts["tau_r_cmd"][:-1])  # the held torque is the applied one
+
+
+def test_track_robot_period_unstable_euler_eso_exits_1_without_files(cli, tmp_path):
+    csv = tmp_path / "r.csv"
+    args = ["--reference", "line", "--eso-bandwidth", "40", "--period", "0.06", "--method", "euler"]
+    proc = cli("track", *args, "--dt", "0.01", "--duration", "30", "--csv", str(csv), "--json")
+    assert proc.returncode == 1 and json.loads(proc.stdout)["diverged"] is True
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and "the discrete ESO is unstable (euler at --period 0.06 s)" in err[0]
+    assert not csv.exists()

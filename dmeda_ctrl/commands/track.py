@@ -8,20 +8,23 @@ Examples::
     dmeda track --model cartpole --setpoint 0.5 --disturbance F:step:0.2 --csv run.csv --json
     dmeda track --model motor.py:motor --output theta --b0 50 --controller-bandwidth 20 \
         --setpoint 1 --disturbance load:square:0.1:2
+    dmeda track --model cartpole --setpoint 0.5 --period 0.01 --dt 2e-3 --method tustin
+    dmeda track --reference line --period 2e-3 --dt 1e-3 --delay-samples 1
 
 With ``--model`` other than ``robot`` (the default) the loop of the model
 (:func:`dmeda_ctrl.models.entry.resolve_model`) runs from its operating point with the
 reference stepped to ``--setpoint`` at t = 0 and a ``--disturbance NAME:KIND:AMPLITUDE[:PERIOD]``
 on one of its inputs (:func:`dmeda_ctrl.models.loop_run.simulate_loop`); the robot's own
 options (``--reference``, ``--controller``, the ESO gains ...) are options of the robot model.
+``--period T`` runs the controller in discrete time, held between samples on the continuous
+plant (:func:`dmeda_ctrl.models.sampled_loop.simulate_sampled_loop`; the robot's DME-DA:
+:func:`dmeda_ctrl.models.sampled_robot.simulate_sampled_robot`), with the same outputs.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
-import sys
 import time
 from typing import Any
 
@@ -33,16 +36,18 @@ from . import config_from_args
 from .model_options import (
     RobotOption,
     add_model_arguments,
-    check_robot_options,
     is_robot_args,
     model_from_args,
 )
+from .track_model import DISCRETISATIONS, check_period_args, run_model
+from .track_model import diverged as _diverged
+from .track_model import finite as _finite
 
 HELP = "simulate closed-loop trajectory tracking (DME-DA or a baseline) and report the errors"
 
 _DEFAULT_DURATION = 30.0
-#: Simulated time of a ``--model`` loop without ``--duration`` [s].
-_DEFAULT_MODEL_DURATION = 10.0
+#: Most RK4 steps per sample of the robot's ``--period`` (:func:`~dmeda_ctrl.models.sampled_robot.robot_sample_function`).
+_MAX_ROBOT_SUBSTEPS = 10_000
 
 #: The robot's ``--disturbance`` when none is given (another model's default: no disturbance).
 _ROBOT_DISTURBANCE = "constant"
@@ -167,10 +172,12 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--method",
-        choices=("rk4", "cvodes"),
-        default="rk4",
-        help="rk4: compiled fixed step (fast, default); cvodes: adaptive (accurate)",
+        choices=("rk4", "cvodes", *DISCRETISATIONS),
+        default=None,
+        help="robot: rk4 compiled fixed step (fast, default) or cvodes adaptive (accurate); "
+        "with --period: the controller's discretisation zoh (default), tustin or euler",
     )
+    _add_period_arguments(parser)
     parser.add_argument(
         "--seed",
         type=nonnegative_int,
@@ -185,13 +192,29 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
-def _finite(name: str, value: float | None, low: float | None = None, strict: bool = False) -> None:
-    if value is None:
-        return
-    if not math.isfinite(value):
-        raise ConfigError(f"{name} must be finite, got {value!r}")
-    if low is not None and (value <= low if strict else value < low):
-        raise ConfigError(f"{name} must be {'>' if strict else '>='} {low:g}, got {value!r}")
+def _add_period_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--period`` and the discrete controller's form and delay (a --model ADRC loop)."""
+    parser.add_argument(
+        "--period",
+        type=float,
+        default=None,
+        metavar="T",
+        help="run the controller (a --model loop's ADRC, the robot's DME-DA) discretely at sample "
+        "period T [s], held between samples (ZOH) on the continuous plant; --dt must divide T",
+    )
+    parser.add_argument(
+        "--form",
+        choices=("predictive", "current"),
+        default=None,
+        help="with --period: the discrete observer's form (default predictive)",
+    )
+    parser.add_argument(
+        "--delay-samples",
+        type=nonnegative_int,
+        default=None,
+        metavar="N",
+        help="with --period: computation delay of N samples (default 0)",
+    )
 
 
 def _reference_duration(spec: str) -> float | None:
@@ -270,6 +293,14 @@ def _text(payload: dict) -> str:
             f"disturbance est. err max {fmt(payload['disturbance_estimate_error_max'])} m/s² (outside edge windows)",
             f"overshoot                {fmt(payload['overshoot_percent'])} %",
         ]
+        + (
+            [
+                f"discrete DME-DA: {payload['discretisation']} {payload['form']} ESO at T = "
+                f"{payload['period']:g} s, delay {payload['delay_samples']} samples (reported per sample)"
+            ]
+            if payload.get("period") is not None
+            else []
+        )
         + ([f"plot: {payload['plot']}"] if payload.get("plot") else [])
     )
 
@@ -351,16 +382,6 @@ def _settings(args: argparse.Namespace, config, reference, duration: float) -> d
     )
 
 
-def _diverged(args: argparse.Namespace, settings: dict, exc: DivergenceError, start: float) -> int:
-    """Exit 1 for a diverged run: one line on stderr, the JSON (``"diverged": true``), no files."""
-    failed = dict(settings, diverged=True, reason=exc.reason, diverged_at_s=exc.t, error=str(exc))
-    failed["wall_time_s"] = time.perf_counter() - start
-    if getattr(args, "json", False):
-        emit(args, failed)
-    sys.stderr.write(f"dmeda track: error: {exc}\n")
-    return 1
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the tracking simulation and report the metrics.
 
@@ -370,9 +391,13 @@ def run(args: argparse.Namespace) -> int:
     runs :func:`_run_model`.
     """
     if not is_robot_args(args):
-        return _run_model(args)
+        return run_model(args)
     if getattr(args, "setpoint", None) is not None:
         raise ConfigError("--setpoint is an option of a --model loop; the robot follows --reference")
+    check_period_args(args)
+    if args.period is not None:
+        return _run_robot_sampled(args)
+    args.method = args.method or "rk4"
     if args.disturbance is None:
         args.disturbance = _ROBOT_DISTURBANCE
     _check_args(args)
@@ -394,6 +419,78 @@ def run(args: argparse.Namespace) -> int:
     payload.update(
         settings, diverged=False, delay=result.meta.get("delay", 0.0), compiled=result.meta.get("compiled")
     )
+    return _write_robot_outputs(args, result, payload, start)
+
+
+def _check_robot_period_args(args: argparse.Namespace) -> None:
+    """The robot with ``--period``: the discrete DME-DA; refuse what it does not model."""
+    refused = (
+        (
+            "--controller " + str(args.controller),
+            args.controller != "dme-da",
+            "the discrete controller is DME-DA",
+        ),
+        ("--no-eso", bool(args.no_eso), "the discrete DME-DA always compensates with its ESO"),
+        ("--noise", bool(args.noise), "the discrete run has no measurement noise"),
+        ("--delay", bool(args.delay) or args.delay_signal is not None, "use --delay-samples N"),
+    )
+    for name, bad, why in refused:
+        if bad:
+            raise ConfigError(f"{name} is not an option of --period ({why})")
+
+
+def _run_robot_sampled(args: argparse.Namespace) -> int:
+    """The robot's ``track --period``: the discrete DME-DA held on the continuous plant."""
+    from ..models.discrete_robot import discretise_dme_da
+    from ..models.sampled_loop import samples_per_period
+    from ..models.sampled_robot import sampled_robot_result, simulate_sampled_robot
+
+    _check_robot_period_args(args)
+    if args.disturbance is None:
+        args.disturbance = _ROBOT_DISTURBANCE
+    method = args.method or "zoh"
+    args.method = "rk4"  # the plant's integrator, for the shared checks and settings
+    _check_args(args)
+    start = time.perf_counter()
+    config, reference, duration = _problem(args)
+    substeps = samples_per_period(args.period, args.dt)
+    if substeps > _MAX_ROBOT_SUBSTEPS:  # the robot's sample unrolls its RK4 steps
+        raise ConfigError(
+            f"--period {args.period:g} s is {substeps} steps of --dt {args.dt:g} s; the robot's sampled "
+            f"run takes at most {_MAX_ROBOT_SUBSTEPS} per sample (use a larger --dt)"
+        )
+    loop = _loop(args, config, reference)
+    settings = _settings(args, config, reference, duration)
+    settings.update(
+        period=args.period,
+        discretisation=method,
+        form=args.form or "predictive",
+        delay_samples=args.delay_samples or 0,
+        torque_limit=args.torque_limit,
+    )
+    ctrl = discretise_dme_da(
+        args.period,
+        method,
+        settings["form"],
+        config=config,
+        torque_limit=args.torque_limit,
+        delay_samples=settings["delay_samples"],
+    )
+    try:
+        run = simulate_sampled_robot(loop, ctrl, duration, substeps=substeps, x0=loop.x0(args.initial_offset))
+    except DivergenceError as exc:
+        if not ctrl.observer.is_stable:
+            hint = f"the discrete ESO is unstable ({method} at --period {args.period:g} s): try --method zoh"
+            exc = DivergenceError(f"{exc}; {hint}", exc.t, exc.reason)
+        return _diverged(args, settings, exc, start)
+    result = sampled_robot_result(loop, ctrl, run, dict(settings))
+    payload: dict[str, Any] = dict(result.metrics.to_dict(), **settings, diverged=False)
+    payload["observer_stable"] = bool(ctrl.observer.is_stable)
+    return _write_robot_outputs(args, result, payload, start)
+
+
+def _write_robot_outputs(args: argparse.Namespace, result: Any, payload: dict, start: float) -> int:
+    """The robot track's figure, CSV and report."""
     if args.plot:
         result.plot(args.plot)
         payload["plot"] = str(args.plot)
@@ -402,67 +499,4 @@ def run(args: argparse.Namespace) -> int:
         payload["csv"] = str(args.csv)
     payload["wall_time_s"] = time.perf_counter() - start
     emit(args, payload, lambda: _text(payload))
-    return 0
-
-
-def _check_model_args(args: argparse.Namespace) -> float:
-    """Refuse the robot's options with another model; the simulated time."""
-    check_robot_options(args)
-    if args.method != "rk4":
-        raise ConfigError(
-            f"--method {args.method} is an option of the robot model (--model robot), not of {args.model}: "
-            "a --model loop runs fixed-step RK4 (--dt)"
-        )
-    _finite("--duration", args.duration, 0.0, strict=True)
-    _finite("--dt", args.dt, 0.0, strict=True)
-    _finite("--setpoint", args.setpoint)
-    return _DEFAULT_MODEL_DURATION if args.duration is None else float(args.duration)
-
-
-def _model_text(payload: dict) -> str:
-    def fmt(key: str, unit: str = "") -> str:
-        v = payload.get(key)
-        return "n/a" if v is None else f"{v:.6g}{unit}"
-
-    head = (
-        f"{payload['model']}: {payload['output']} to set-point {payload['setpoint']:g} for "
-        f"{payload['duration']:g} s (disturbance {payload['disturbance'] or 'none'})"
-    )
-    lines = [
-        head,
-        f"rise time          {fmt('rise_time_s', ' s')}",
-        f"settling time (2%) {fmt('settling_time_s', ' s')}",
-        f"overshoot          {fmt('overshoot_percent', ' %')}",
-        f"IAE / ITAE         {fmt('iae')} / {fmt('itae')}",
-        f"control effort     {fmt('control_effort')} (peak {fmt('control_peak')})",
-        f"estimation error   {fmt('estimation_error_max')} (peak, total disturbance)",
-    ]
-    return "\n".join(lines + [f"{k}: {payload[k]}" for k in ("plot", "csv") if payload.get(k)])
-
-
-def _run_model(args: argparse.Namespace) -> int:
-    """``track --model``: the loop's step response with a disturbance (:mod:`~dmeda_ctrl.models.loop_run`)."""
-    from ..models.loop_run import InputDisturbance, simulate_loop
-
-    duration = _check_model_args(args)
-    given = args.disturbance not in (None, "none")
-    disturbance = InputDisturbance.parse(args.disturbance) if given else None
-    start = time.perf_counter()
-    ml = model_from_args(args)
-    settings = dict(
-        model=ml.name, setpoint=args.setpoint, disturbance=args.disturbance, duration=duration, dt=args.dt
-    )
-    try:
-        result = simulate_loop(ml, duration, args.dt, setpoint=args.setpoint, disturbance=disturbance)
-    except DivergenceError as exc:
-        return _diverged(args, settings, exc, start)
-    payload: dict[str, Any] = dict(result.to_dict(), diverged=False)
-    if args.plot:
-        result.plot(args.plot)
-        payload["plot"] = str(args.plot)
-    if args.csv:
-        result.save_csv(args.csv)
-        payload["csv"] = str(args.csv)
-    payload["wall_time_s"] = time.perf_counter() - start
-    emit(args, payload, lambda: _model_text(payload))
     return 0
