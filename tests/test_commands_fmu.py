@@ -305,7 +305,7 @@ def test_cosim_system_terminate_request_is_a_clean_stop(cli, tmp_path):
         '[fmus]\nstair = { path = "stair.fmu", interface = "CS" }\n[simulation]\nstep = 0.5\nduration = 20\n'
     )
     csv = tmp_path / "s.csv"
-    proc = cli("fmu", "cosim", "--system", str(toml), "--csv", str(csv), "--json")
+    proc = cli("fmu", "cosim", "--system", str(toml), "--csv", str(csv), "--json", "--record", "stair.*")
     assert proc.returncode == 0, proc.stderr
     assert "stopped early: stair requested termination at t = 9 s" in proc.stderr
     out = json.loads(proc.stdout)

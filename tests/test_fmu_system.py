@@ -361,3 +361,27 @@ def test_ssd_and_ssp(tmp_path):
     outside = _ssd(tmp_path / "resources", "../../ft.fmu")
     with pytest.raises(FMUInputError, match="leaves the SSP folder"):
         load_system(outside)
+
+
+def test_record_default_reads_connected_and_float_outputs_only():
+    """Default: Float64 outputs and the connected Int32 one; a pattern adds the rest; no match raises."""
+    conns = [
+        ("a.Float64_continuous_output", "b.Float64_continuous_input"),
+        ("a.Int32_output", "b.Int32_input"),
+    ]
+    with System([_ft("a"), _ft("b")], conns, start={"a.Int32_input": 7}) as s:
+        res = s.run(0.2, 0.1)
+    assert "a.Int32_output" in res.outputs and res.outputs["a.Int32_output"][-1] == 7
+    assert "b.Int32_output" not in res.outputs and "b.Boolean_output" not in res.outputs
+    assert "b.Float64_continuous_output" in res.outputs and "b.Float64_discrete_output" in res.outputs
+    with System([_ft("a"), _ft("b")], conns, options=SystemOptions(record=("b.Int*",))) as s:
+        res = s.run(0.2, 0.1)
+    assert "b.Int32_output" in res.outputs and "b.Int8_output" in res.outputs
+    assert "b.Float64_continuous_output" not in res.outputs and "a.Int32_output" in res.outputs
+    with (
+        System([_ft("a")], options=SystemOptions(record=("a.nothing*",))) as s,
+        pytest.raises(FMUInputError, match="record pattern 'a.nothing\\*' matches no FMU output"),
+    ):
+        s.run(0.2, 0.1)
+    with pytest.raises(FMUInputError, match="record must be a sequence of patterns"):
+        SystemOptions(record="a.*")

@@ -77,7 +77,7 @@ def test_bouncing_ball_state_events(version, solver):
 def test_stair_time_events_and_terminate(version, iface):
     """Counter 6 after 5 s (FMPy alike); at t = 9 s the FMU asks to terminate: a clean early stop."""
     path = cache.reference_fmu("Stair", version)
-    res = _run(path, 12.0, 0.2, iface)
+    res = _run(path, 12.0, 0.2, iface, record=("m.counter",))  # Int32: recorded when asked
     ref = _on_grid(_fmpy(path, 12.0, 0.2, iface), 0.2)
     i5 = int(np.argmin(np.abs(res.time - 5.0)))
     assert res.outputs["m.counter"][i5] == 6
@@ -136,7 +136,9 @@ def test_feedthrough_all_types_through_two_fmus(version, iface):
     a, b = FMUBlock("a", path, interface=iface), FMUBlock("b", path, interface=iface)
     names = [n for n in _VALUES if n in a.info]
     conns = [(f"a.{n.replace('_input', '_output')}", f"b.{n}") for n in names]
-    with System([b, a], conns, start={f"a.{n}": _VALUES[n] for n in names}) as sys_:
+    start = {f"a.{n}": _VALUES[n] for n in names}
+    record = SystemOptions(record=("b.*",))  # b's outputs are not connected: recorded when asked
+    with System([b, a], conns, start=start, options=record) as sys_:
         res = sys_.run(0.5, 0.1)
     assert len(names) == (15 if version == 3 else 6)
     for n in names:
@@ -181,7 +183,7 @@ def test_state_space_arrays(iface):
 
 def test_resource_reads_its_resources_folder():
     path = cache.reference_fmu("Resource", 3)
-    res = _run(path, 1.0, 0.1, "CS")
+    res = _run(path, 1.0, 0.1, "CS", record=("m.y",))
     assert res.outputs["m.y"][-1] == _fmpy(path, 1.0, 0.1, "CS")["y"][-1] == 97  # 'a' from resources/y.txt
 
 

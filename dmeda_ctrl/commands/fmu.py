@@ -165,6 +165,13 @@ def _simulation_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--compare", action="store_true", help="also run the native simulation and report the difference"
     )
+    p.add_argument(
+        "--record",
+        nargs="+",
+        metavar="PATTERN",
+        help="--system: FMU outputs to record, as instance.output patterns (default: the connected "
+        "outputs and the Float64/Real ones)",
+    )
     p.add_argument("--csv", metavar="FILE", help="write the recorded outputs as CSV")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
@@ -363,6 +370,8 @@ def _system(args: argparse.Namespace, config: Any) -> int:
     overrides.update({"tolerance": args.tolerance, "timeout": args.timeout})
     if args.coupling != "zoh":
         overrides["coupling"] = args.coupling
+    if args.record:
+        overrides["record"] = tuple(args.record)
     system, defaults = load_system(args.system, config, **overrides)
     with system:
         duration = args.duration if args.duration is not None else defaults.get("duration", 10.0)
@@ -396,6 +405,8 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
         return _system(args, config)
     if not args.fmu:
         raise FMUInputError("give a plant FMU or --system FILE")
+    if args.record:
+        raise FMUInputError("--record applies to --system (the plant mode records the robot's states)")
     mapping = _pairs(args.map, "--map")
     duration = 10.0 if args.duration is None else args.duration
     step = 1e-3 if args.step is None else args.step

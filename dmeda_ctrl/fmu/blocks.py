@@ -272,6 +272,7 @@ class FMUBlock(Block):
         self.init_info: Any = None
         self._finished = False
         self._connected_inputs: list[str] = []
+        self._read_outputs: list[str] | None = None
         exp = md.defaultExperiment
         self.default_step = float(exp.stepSize) if exp is not None and exp.stepSize else None
 
@@ -342,7 +343,8 @@ class FMUBlock(Block):
         self._options = dict(options)
         self._t0, self._h = t0, h
         self._in = {n: b for b in fmu.buffers(self._connected_inputs) for n in b.offsets}
-        out_names = [o for o in self.outputs if self.info[o].type not in ("Clock", "Binary")]
+        chosen = self.outputs if self._read_outputs is None else self._read_outputs
+        out_names = [o for o in chosen if self.info[o].type not in ("Clock", "Binary")]
         self._out_bufs = fmu.buffers(out_names)
         self._out = {n: b for b in self._out_bufs for n in b.offsets}
         self._getters = [fmu.getter(b) for b in self._out_bufs]
@@ -365,6 +367,16 @@ class FMUBlock(Block):
             Connected input names.
         """
         self._connected_inputs = list(names)
+
+    def select_outputs(self, names: Sequence[str] | None) -> None:
+        """Read (and record) only the outputs *names* at each step (before :meth:`prepare`).
+
+        Parameters
+        ----------
+        names : sequence of str or None
+            Outputs the system needs (connected or recorded); None: every output.
+        """
+        self._read_outputs = None if names is None else [o for o in self.outputs if o in set(names)]
 
     def _read(self) -> None:
         for g in self._getters:

@@ -40,6 +40,7 @@ The run itself is :mod:`.runner` (the loop) on a :mod:`.plan` (prepared once).
 from __future__ import annotations
 
 import difflib
+import fnmatch
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -110,6 +111,12 @@ class SystemOptions:
         Wall-time limit of a run [s].
     sequence : tuple of str
         Gauss–Seidel order of the instances (default: the order of the blocks).
+    record : tuple of str
+        Patterns (``fnmatch``, e.g. ``"plant.*"``, ``"*.x"``) of the FMU outputs read and
+        recorded at each communication point, besides the connected ones (always read).
+        Empty (default): the connected outputs and the outputs of type Float64/Float32
+        (FMI 2 Real) — Int/Boolean/String/Enumeration outputs nobody reads cost foreign
+        calls at every step. Native and signal block outputs are always recorded.
     """
 
     order: str = "jacobi"
@@ -121,8 +128,12 @@ class SystemOptions:
     fmu_tolerance: float | None = None
     timeout: float | None = None
     sequence: tuple[str, ...] = ()
+    record: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        if isinstance(self.record, str) or not all(isinstance(p, str) and p for p in self.record):
+            raise FMUInputError(f"record must be a sequence of patterns, got {self.record!r}")
+        object.__setattr__(self, "record", tuple(self.record))
         require_choice("order", self.order, ORDERS, error=FMUInputError)
         require_choice("coupling", self.coupling, COUPLINGS, error=FMUInputError)
         require_choice("solver", self.solver, SOLVERS, error=FMUInputError)
@@ -284,6 +295,7 @@ class System:
                 b.connect_inputs(
                     [var for c in self.connections for inst, var in [_split(c.target, "")] if inst == b.name]
                 )
+        self._select_outputs()
         if self.options.coupling == "stage":
             bad = [b.name for b in self.blocks.values() if getattr(b, "interface", "ME") == "CS"]
             if bad:
@@ -291,6 +303,26 @@ class System:
                     f"coupling 'stage' needs Model Exchange FMUs; {', '.join(bad)} is Co-Simulation"
                 )
         self._checked = True
+
+    def _select_outputs(self) -> None:
+        """Tell each FMU which outputs to read: connected ones and those *record* selects."""
+        patterns = self.options.record
+        used = dict.fromkeys(patterns, False)
+        for b in self.blocks.values():
+            if not isinstance(b, FMUBlock):
+                continue
+            names = {var for c in self.connections for inst, var in [_split(c.source, "")] if inst == b.name}
+            for o in b.outputs:
+                hits = [p for p in patterns if fnmatch.fnmatchcase(f"{b.name}.{o}", p)]
+                used.update(dict.fromkeys(hits, True))
+                if hits or (not patterns and b.variables[o].type in ("Float64", "Float32")):
+                    names.add(o)
+            b.select_outputs(sorted(names))
+        unused = [p for p, hit in used.items() if not hit]
+        if unused:
+            raise FMUInputError(
+                f"record pattern {unused[0]!r} matches no FMU output (patterns match 'instance.output')"
+            )
 
     def _check_connection(self, c: Connection, targets: dict[str, Connection]) -> None:
         what = f"connection {c}"
