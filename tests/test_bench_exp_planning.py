@@ -174,3 +174,25 @@ def test_speed_table_shows_each_batch_measurement_alone(speed_table, threads):
     rows = speed_table({**_CORE, key: 4.0, key + "_per_core": 4.0 / threads})
     assert [r["quantity"] for r in rows[len(_CORE_ROWS) :]] == [f"batch throughput, {threads} thread(s)"]
     assert rows[-1]["realtime_factor"] == pytest.approx(80.0, rel=1e-12)
+
+
+def test_fmu_peer_rows_name_each_engine():
+    """The peer table has one row per system; a missing libcosim column is None, not a number."""
+    from dmeda_ctrl.bench.exp_planning import _peer_rows
+
+    row = {
+        "dmeda": {"us_per_step": 5.0},
+        "fmpy_loop": {"us_per_step": 4.0},
+        "fmpy_vs_dmeda_max_difference": 0.0,
+    }
+    with_lc = {**row, "libcosim": {"us_per_step": 10.0}, "ratio_to_libcosim": 0.5}
+    rows = _peer_rows({"systems": {"robot": with_lc, "chain": row}})
+    assert rows[0] == {
+        "system": "robot",
+        "dmeda_us_per_step": 5.0,
+        "fmpy_loop_us_per_step": 4.0,
+        "libcosim_us_per_step": 10.0,
+        "dmeda_to_libcosim": 0.5,
+        "fmpy_vs_dmeda_max_difference": 0.0,
+    }
+    assert rows[1]["libcosim_us_per_step"] is None and rows[1]["dmeda_to_libcosim"] is None

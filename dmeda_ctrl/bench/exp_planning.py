@@ -401,15 +401,36 @@ def fmu(ctx: BenchContext) -> ExperimentResult:
             "value": data["master_vs_native_max_position_difference_m"],
         },
     ]
-    return ExperimentResult(
-        "fmu",
-        "FMU co-simulation speed",
-        [
-            Table("fmu_timing", "Co-simulation master: steps per second", rows, timing=True),
-            Table("fmu_overhead", "Master overhead against the hand loop", summary, timing=True),
-        ],
-        data=data,
-    )
+    tables = [
+        Table("fmu_timing", "Co-simulation master: steps per second", rows, timing=True),
+        Table("fmu_overhead", "Master overhead against the hand loop", summary, timing=True),
+    ]
+    peers = data.get("peers") or {}
+    if peers.get("systems"):
+        tables.append(
+            Table("fmu_peers", "µs per step beside FMPy and libcosim", _peer_rows(peers), timing=True)
+        )
+    res = ExperimentResult("fmu", "FMU co-simulation speed", tables, data=data)
+    for what, why in (peers.get("skipped") or {}).items():
+        res.notes.append(f"{what} left out: {why}")
+    return res
+
+
+def _peer_rows(peers: dict[str, Any]) -> list[dict[str, Any]]:
+    """One row per FMU-only system: µs/step of dmeda, the FMPy hand loop and libcosim."""
+    rows = []
+    for name, row in peers["systems"].items():
+        rows.append(
+            {
+                "system": name,
+                "dmeda_us_per_step": row["dmeda"]["us_per_step"],
+                "fmpy_loop_us_per_step": row["fmpy_loop"]["us_per_step"],
+                "libcosim_us_per_step": row.get("libcosim", {}).get("us_per_step"),
+                "dmeda_to_libcosim": row.get("ratio_to_libcosim"),
+                "fmpy_vs_dmeda_max_difference": row["fmpy_vs_dmeda_max_difference"],
+            }
+        )
+    return rows
 
 
 def _flat(d: Any, prefix: str = "") -> dict[str, Any]:

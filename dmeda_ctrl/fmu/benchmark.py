@@ -18,6 +18,9 @@ target is ≤ 1.3). Times are CPU seconds of the stepping loop (``time.process_t
 shared, oversubscribed machine wall time mostly measures waiting for a core); each case is
 the best of *repeats* interleaved runs. Wall-clock steps/s are reported beside.
 
+``peers``: the FMU-only systems (robot plant + controller FMUs, VanDerPol → Feedthrough →
+Feedthrough) in dmeda beside a hand-written FMPy loop and libcosim (:mod:`.peers`).
+
 Run ``dmeda bench fmu`` or ``python -c "from dmeda_ctrl.fmu.benchmark import
 cosim_benchmark as b; print(b())"``.
 """
@@ -43,6 +46,7 @@ from .blocks import FMUBlock
 from .export import build_closed_loop, export_plant_fmu
 from .master import _as_block_function, controller_function, cosimulate
 from .native import _fused_step
+from .peers import peer_benchmark
 from .reader import open_fmu
 from .system import System
 
@@ -156,7 +160,12 @@ def _alone(path: Path, duration: float, step: float) -> dict[str, Any]:
 
 
 def cosim_benchmark(
-    duration: float = 5.0, step: float = 1e-3, reference: str = "circle", repeats: int = 3, config: Any = None
+    duration: float = 5.0,
+    step: float = 1e-3,
+    reference: str = "circle",
+    repeats: int = 3,
+    config: Any = None,
+    peers: bool = True,
 ) -> dict[str, Any]:
     """Steps/s of the master (one CS FMU, one ME FMU, plant+controller) beside the hand loop and native.
 
@@ -172,11 +181,14 @@ def cosim_benchmark(
         Runs per case; the best (fastest) is reported.
     config : Config, optional
         Configuration of the closed loop.
+    peers : bool
+        Also run :func:`~dmeda_ctrl.fmu.peers.peer_benchmark` (FMU-only systems: dmeda beside
+        a hand-written FMPy loop and libcosim) into ``peers``.
 
     Returns
     -------
     dict
-        ``cases`` (steps/s, µs per step, loop seconds), ``overhead_ratio`` (system_cs /
+        ``peers`` (see *peers*), ``cases`` (steps/s, µs per step, loop seconds), ``overhead_ratio`` (system_cs /
         hand_loop per step), ``hand_vs_master_max_position_difference_m`` and
         ``master_vs_native_max_position_difference_m``.
     """
@@ -200,6 +212,7 @@ def cosim_benchmark(
             "hand_loop": lambda: hand_loop(cs, loop, duration, step),
         }
         cases, results = _interleaved(runs, int(repeats))
+        peer = peer_benchmark(Path(tmp), duration, step, int(repeats)) if peers else None
     cases["native"] = _row(native.t.size - 1, native_s, native.meta["loop_seconds"])
     master, hand = results["system_cs"], results["hand_loop"]
     return {
@@ -217,6 +230,7 @@ def cosim_benchmark(
             np.max(np.abs(master.states[:, :2] - native.states[:, :2]))
         ),
         "native_compiled": bool(sim.compiled),
+        "peers": peer,
         "note": "CPU time of the stepping loop (master, hand); native = models.simulate rk4 "
         "(compiled, with outputs); best of interleaved repeats on a shared 2-core machine",
     }
