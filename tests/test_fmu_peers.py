@@ -45,7 +45,14 @@ def test_peer_benchmark_states_why_libcosim_is_missing(monkeypatch, tmp_path):
     out = peers.peer_benchmark(tmp_path, 0.02, 1e-3, repeats=1)
     assert out["skipped"] == {"libcosim": "libcosimpy is not importable (test)"}
     row = out["systems"]["chain"]
-    assert set(row) == {"dmeda", "fmpy_loop", "fmpy_vs_dmeda_max_difference"}
+    assert set(row) == {
+        "dmeda",
+        "fmpy_loop",
+        "fmpy_vs_dmeda_max_difference",
+        "csv_columns",
+        "csv_fraction_of_stepping",
+    }
+    assert row["csv_columns"] == 1 + 2 + 2 + 2 and row["csv_fraction_of_stepping"] > 0  # time + Real outputs
     assert row["fmpy_vs_dmeda_max_difference"] == 0.0 and row["dmeda"]["us_per_step"] > 0
 
 

@@ -60,3 +60,31 @@ def test_a_stopped_run_is_not_complete():
     stop = {"kind": "terminate", "instance": "plant", "t": 0.5, "message": "done"}
     res = _result(stop)
     assert not res.complete and res.to_dict()["stopped"] == stop
+
+
+def test_csv_text_matches_cell_by_cell_formatting_and_npz_round_trips(tmp_path):
+    """The bulk writer equals the per-cell formatting (exact text); .npz keeps every bit."""
+    from dmeda_ctrl.fmu.results import _cell, csv_text, write_columns
+
+    rng = np.random.default_rng(3)
+    cols = {
+        "time": np.linspace(0.0, 1.0, 7),
+        "a.x": rng.standard_normal(7) * 1e-7,
+        "a.n": np.arange(7, dtype=np.int32) - 3,
+        "a.u": np.arange(7, dtype=np.uint64) + 2**63,
+        "a.b": np.arange(7) % 2 == 0,
+        "a.s": np.array(['x"y', "", "z", "a,b", "q", "r", "s"], dtype=object),
+        "a.f": np.array([np.nan, np.inf, -0.0, 3e38, 2.5, 1 / 3, 7.0], dtype=np.float32),
+    }
+    text = csv_text(cols)
+    values = list(cols.values())
+    by_cell = [",".join(cols)] + [",".join(_cell(v[i]) for v in values) for i in range(7)]
+    assert text == "\n".join(by_cell) + "\n"
+    assert text.splitlines()[1].split(",")[3:5] == ["9223372036854775808", "1"]
+    assert csv_text({"time": np.zeros(0)}) == "time\n"
+    write_columns(tmp_path / "r.npz", cols)
+    with np.load(tmp_path / "r.npz", allow_pickle=True) as z:
+        assert list(z.files) == list(cols)
+        assert np.array_equal(z["a.x"], cols["a.x"]) and z["a.n"].dtype == np.int32
+    write_columns(tmp_path / "r.csv", cols)
+    assert (tmp_path / "r.csv").read_text() == text

@@ -427,6 +427,7 @@ def _peer_rows(peers: dict[str, Any]) -> list[dict[str, Any]]:
                 "fmpy_loop_us_per_step": row["fmpy_loop"]["us_per_step"],
                 "libcosim_us_per_step": row.get("libcosim", {}).get("us_per_step"),
                 "dmeda_to_libcosim": row.get("ratio_to_libcosim"),
+                "csv_fraction_of_stepping": row.get("csv_fraction_of_stepping"),
                 "fmpy_vs_dmeda_max_difference": row["fmpy_vs_dmeda_max_difference"],
             }
         )

@@ -22,7 +22,6 @@ from typing import Any
 
 from ..cli import ArgumentParser, _common_options, emit
 from ..errors import FMUInputError
-from ..io import atomic_write_text
 from . import config_from_args
 from .model_options import (
     RobotOption,
@@ -172,7 +171,9 @@ def _simulation_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
         help="--system: FMU outputs to record, as instance.output patterns (default: the connected "
         "outputs and the Float64/Real ones)",
     )
-    p.add_argument("--csv", metavar="FILE", help="write the recorded outputs as CSV")
+    p.add_argument(
+        "--csv", metavar="FILE", help="write the recorded outputs as CSV (.npz: NumPy arrays, by the suffix)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -282,24 +283,10 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def _write_csv(path: str, columns: dict[str, Any]) -> None:
-    """Write CSV columns atomically (the whole text is built before anything is written)."""
-    names = list(columns)
-    values = list(columns.values())
-    rows = [",".join(names)]
-    for i in range(len(values[0])):
-        rows.append(",".join(_cell(v[i]) for v in values))
-    atomic_write_text(path, "\n".join(rows) + "\n")
+    """Write the columns atomically: CSV, or ``.npz`` when *path* ends so."""
+    from ..fmu.results import write_columns
 
-
-def _cell(v: Any) -> str:
-    if isinstance(v, (bool,)) or type(v).__name__ == "bool_":
-        return "1" if v else "0"
-    if isinstance(v, float) or type(v).__name__.startswith("float"):
-        return f"{float(v):.12g}"
-    if isinstance(v, (str, bytes)):
-        text = v.decode() if isinstance(v, bytes) else v
-        return '"' + text.replace('"', '""') + '"'
-    return str(v)
+    write_columns(path, columns)
 
 
 def _final(res: Any) -> dict[str, Any]:

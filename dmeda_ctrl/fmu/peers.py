@@ -136,7 +136,7 @@ def _timed(fn: Any, steps: int) -> dict[str, Any]:
     return {"cpu_seconds": cpu, "wall_seconds": wall, "steps": steps, "values": out}
 
 
-def run_dmeda(spec: PeerSystem, duration: float, step: float) -> dict[str, Any]:
+def run_dmeda(spec: PeerSystem, duration: float, step: float, csv: Path | None = None) -> dict[str, Any]:
     """The system in a :class:`~dmeda_ctrl.fmu.system.System` (CPU time of its stepping loop).
 
     Parameters
@@ -144,22 +144,31 @@ def run_dmeda(spec: PeerSystem, duration: float, step: float) -> dict[str, Any]:
     spec : PeerSystem
     duration, step : float
         Simulated time and communication step [s].
+    csv : path, optional
+        Also write the recorded result there (:meth:`SystemResult.to_csv`) and time it.
 
     Returns
     -------
     dict
-        ``cpu_seconds``, ``wall_seconds``, ``steps``, ``values`` (connected sources' histories).
+        ``cpu_seconds``, ``wall_seconds``, ``steps``, ``values`` (connected sources' histories);
+        with *csv* ``csv_cpu_seconds`` and ``csv_columns``.
     """
     blocks = [FMUBlock(n, p, interface="CS") for n, p in spec.fmus.items()]
     with System(blocks, spec.connections, start=dict(spec.start), options=SystemOptions()) as s:
         res = s.run(duration, step)
     sources = sorted({src for src, _ in spec.connections})
-    return {
+    out = {
         "cpu_seconds": res.meta["loop_cpu_seconds"],
         "wall_seconds": res.meta["loop_seconds"],
         "steps": res.meta["steps"],
         "values": {n: res.outputs[n] for n in sources},
     }
+    if csv is not None:
+        cpu = time.process_time()
+        res.to_csv(csv)
+        out["csv_cpu_seconds"] = time.process_time() - cpu
+        out["csv_columns"] = len(res.columns())
+    return out
 
 
 class _HandFMU:
@@ -380,6 +389,8 @@ def peer_benchmark(
     -------
     dict
         Per system: ``us_per_step`` and ``wall_us_per_step`` per engine, ``ratio_to_libcosim``,
+        ``csv_fraction_of_stepping`` (CPU time of writing dmeda's result as CSV over its
+        stepping loop's, target ≤ 0.2) and ``csv_columns``,
         ``fmpy_vs_dmeda_max_difference`` (connected values), and ``skipped`` (reasons).
     """
     skipped: dict[str, str] = {}
@@ -389,7 +400,8 @@ def peer_benchmark(
         skipped["chain"] = chain
     else:
         specs.append(chain)
-    engines: dict[str, Any] = {"dmeda": run_dmeda, "fmpy_loop": run_fmpy}
+    csv = Path(folder) / "peer_result.csv"
+    engines: dict[str, Any] = {"dmeda": lambda *a: run_dmeda(*a, csv=csv), "fmpy_loop": run_fmpy}
     missing = _libcosim_missing()
     if missing:
         skipped["libcosim"] = missing
@@ -410,7 +422,10 @@ def peer_benchmark(
             }
             for name, r in best.items()
         }
-        d, f = best["dmeda"]["values"], best["fmpy_loop"]["values"]
+        dm = best["dmeda"]
+        row["csv_columns"] = dm["csv_columns"]
+        row["csv_fraction_of_stepping"] = dm["csv_cpu_seconds"] / dm["cpu_seconds"]
+        d, f = dm["values"], best["fmpy_loop"]["values"]
         row["fmpy_vs_dmeda_max_difference"] = max(float(np.max(np.abs(d[k] - f[k]))) for k in d)
         if "libcosim" in row:
             row["ratio_to_libcosim"] = row["dmeda"]["us_per_step"] / row["libcosim"]["us_per_step"]

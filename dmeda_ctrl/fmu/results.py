@@ -18,11 +18,11 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.errors import DivergenceError, SimulationError
-from dmeda_ctrl.io import atomic_write_text
+from dmeda_ctrl.io import atomic_path, atomic_write_text
 
 from .values import flat_columns
 
-__all__ = ["SystemResult", "check_finite", "wall_check"]
+__all__ = ["SystemResult", "check_finite", "wall_check", "csv_text", "write_columns"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,19 +65,14 @@ class SystemResult:
         return {"time": self.time, **flat_columns(self.outputs.items())}
 
     def to_csv(self, path: str | os.PathLike[str]) -> None:
-        """Write :meth:`columns` as CSV (atomically).
+        """Write :meth:`columns` as CSV — or ``.npz`` when *path* ends so (atomically).
 
         Parameters
         ----------
         path : path
             Target file.
         """
-        cols = self.columns()
-        lines = [",".join(cols)]
-        values = list(cols.values())
-        for i in range(self.time.size):
-            lines.append(",".join(_cell(v[i]) for v in values))
-        atomic_write_text(path, "\n".join(lines) + "\n")
+        write_columns(path, self.columns())
 
     def final(self) -> dict[str, Any]:
         """Last value of every output (lists for arrays).
@@ -106,13 +101,63 @@ class SystemResult:
         }
 
 
+def csv_text(columns: Mapping[str, Any]) -> str:
+    """Columns of equal length as CSV text: a header row, then one formatted line per row.
+
+    Floats as ``%.12g``, integers as such, Booleans as 1/0, strings double-quoted (quotes
+    doubled). Each row is formatted by one ``%`` of a prepared format (no per-cell calls).
+
+    Parameters
+    ----------
+    columns : mapping
+        Column name -> 1-D array (or sequence).
+
+    Returns
+    -------
+    str
+    """
+    fmts, lists = [], []
+    for v in columns.values():
+        a = np.asarray(v)
+        if a.dtype.kind == "f":
+            fmts.append("%.12g")
+            lists.append(a.astype(float, copy=False).tolist())
+        elif a.dtype.kind in "iub":
+            fmts.append("%d")
+            lists.append(a.astype(np.int64 if a.dtype.kind != "u" else np.uint64, copy=False).tolist())
+        else:
+            fmts.append("%s")
+            lists.append([_cell(x) for x in a.tolist()])
+    fmt = ",".join(fmts)
+    body = "\n".join([fmt % row for row in zip(*lists)])
+    return ",".join(columns) + "\n" + (body + "\n" if body else "")
+
+
+def write_columns(path: str | os.PathLike[str], columns: Mapping[str, Any]) -> None:
+    """Write columns atomically: ``.npz`` (NumPy, one array per column) or else CSV.
+
+    Parameters
+    ----------
+    path : path
+        Target file; the suffix chooses the format.
+    columns : mapping
+        Column name -> 1-D array.
+    """
+    if str(path).lower().endswith(".npz"):
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez(fh, **{k: np.asarray(v) for k, v in columns.items()})
+        return
+    atomic_write_text(path, csv_text(columns))
+
+
 def _cell(v: Any) -> str:
     if isinstance(v, (float, np.floating)):
         return f"{float(v):.12g}"
     if isinstance(v, (bool, np.bool_)):
         return "1" if v else "0"
-    if isinstance(v, str):
-        return '"' + v.replace('"', '""') + '"'
+    if isinstance(v, (str, bytes)):
+        text = v.decode("utf-8", "replace") if isinstance(v, bytes) else v
+        return '"' + text.replace('"', '""') + '"'
     return str(v)
 
 
