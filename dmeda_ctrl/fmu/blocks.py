@@ -501,8 +501,15 @@ class FMUBlock(Block):
 
         return read
 
-    def advance(self) -> Callable[[int, float, float], None]:
+    def advance(self, read: bool = True) -> Callable[[int, float, float], None]:
         """``doStep`` (CS) or the master-side ME integration with events, then read the outputs.
+
+        Parameters
+        ----------
+        read : bool
+            Read the outputs after the step. A Jacobi master skips it for a CS FMU with
+            direct feedthrough: the exchange at the next point reads them after setting
+            the inputs anyway.
 
         Returns
         -------
@@ -511,6 +518,8 @@ class FMUBlock(Block):
         getters = self._getters
         if self.interface == "CS":
             do_step = self.adapter.do_step
+            if not read:
+                return lambda k, t, h: do_step(t, h)
             if len(getters) == 1:
                 return self.adapter.cs_stepper(self._out_bufs[0])
 

@@ -89,7 +89,8 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
     exchange = plan.exchange_calls()
     gs = plan.system.options.order == "gauss-seidel"
     seq = [b for b in (_sequence(plan) if gs else plan.blocks) if not isinstance(b, SignalBlock)]
-    advance = [b.advance() for b in seq]
+    ft = {b.name for b in plan.ft_blocks}
+    advance = [_advance(b, read=gs or b.name not in ft) for b in seq]
     pre = [_pre_advance(plan, b, gs) for b in seq]
     rec_pairs = [(view, arr) for _, view, arr in recs]
     t0, h, n = plan.t0, plan.h, plan.n
@@ -127,6 +128,11 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
         return last, _stop(stop), time.perf_counter() - started
     check_finite(plan.grid, floats, n)
     return n, None, time.perf_counter() - started
+
+
+def _advance(b: Block, read: bool) -> Callable[[int, float, float], None]:
+    """The block's step; a feedthrough CS FMU under Jacobi without the read the exchange repeats."""
+    return b.advance(read=False) if not read and isinstance(b, FMUBlock) else b.advance()
 
 
 def _finish_step(
