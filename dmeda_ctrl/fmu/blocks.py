@@ -358,6 +358,16 @@ class FMUBlock(Block):
                     b.view[b.offsets[v.name]] = v.start if isinstance(v.start, list) else [v.start]
         self._read()
 
+    def exchange_buffers(self) -> tuple[list[ValueBuffer], list[ValueBuffer]]:
+        """The value buffers :meth:`send` sets (in order) and :meth:`refresh` reads (after :meth:`prepare`).
+
+        Returns
+        -------
+        tuple
+            ``(input buffers, output buffers)``.
+        """
+        return list({id(b): b for b in self._in.values()}.values()), list(self._out_bufs)
+
     def connect_inputs(self, names: Sequence[str]) -> None:
         """Declare which inputs the system drives (before :meth:`prepare`).
 

@@ -401,7 +401,10 @@ def peer_benchmark(
     else:
         specs.append(chain)
     csv = Path(folder) / "peer_result.csv"
-    engines: dict[str, Any] = {"dmeda": lambda *a: run_dmeda(*a, csv=csv), "fmpy_loop": run_fmpy}
+    engines: dict[str, Any] = {
+        "dmeda": lambda spec, duration, step: run_dmeda(spec, duration, step, csv),
+        "fmpy_loop": run_fmpy,
+    }
     missing = _libcosim_missing()
     if missing:
         skipped["libcosim"] = missing

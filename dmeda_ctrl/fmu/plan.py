@@ -100,6 +100,8 @@ class RunPlan:
         self.t0, self.h, self.n = t0, h, n_steps
         self.grid = t0 + h * np.arange(n_steps + 1)
         self.options = dict(system.options.__dict__)
+        #: "compiled" (the C loop of :mod:`.cloop`) or "python (why)", set by the run loop
+        self.loop_kind = "python"
 
     def prepare(self) -> None:
         """Prepare every block, the copies and the feedthrough order (once, before the run)."""

@@ -145,7 +145,8 @@ def write_columns(path: str | os.PathLike[str], columns: Mapping[str, Any]) -> N
     """
     if str(path).lower().endswith(".npz"):
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, **{k: np.asarray(v) for k, v in columns.items()})
+            arrays: dict[str, Any] = {k: np.asarray(v) for k, v in columns.items()}
+            np.savez(fh, **arrays)
         return
     atomic_write_text(path, csv_text(columns))
 

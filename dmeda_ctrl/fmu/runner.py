@@ -19,6 +19,7 @@ from dmeda_ctrl.errors import FMUInputError
 
 from .adapter import FMUStop
 from .blocks import Block, FMUBlock
+from .cloop import CompiledLoop, compiled_loop
 from .events import MEIntegrator
 from .native import NativeBlock, SignalBlock
 from .plan import RunPlan, SystemParts, pull_send
@@ -96,6 +97,11 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
     t0, h, n = plan.t0, plan.h, plan.n
     timeout = plan.system.options.timeout
     floats = {key: arr for key, _, arr in recs if arr.dtype.kind == "f"}
+    if not gs:
+        loop, why = compiled_loop(plan, recs, [b.name not in ft for b in seq])
+        plan.loop_kind = "compiled" if loop is not None else f"python ({why})"
+        if loop is not None:
+            return _loop_compiled(plan, loop, recs, wall, (exchange, rec_pairs, pre, advance))
     started = time.perf_counter()
     last, k, i = -1, 0, 0
     try:
@@ -127,6 +133,31 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
         check_finite(plan.grid, floats, last)
         return last, _stop(stop), time.perf_counter() - started
     check_finite(plan.grid, floats, n)
+    return n, None, time.perf_counter() - started
+
+
+def _loop_compiled(
+    plan: RunPlan, loop: CompiledLoop, recs: list[Any], wall: float, python: tuple[Any, ...]
+) -> tuple[int, dict[str, Any] | None, float]:
+    """The Jacobi loop in C, in chunks of :data:`_CHECK_EVERY` steps (checks between them)."""
+    exchange, rec_pairs, pre, advance = python
+    floats = {key: arr for key, _, arr in recs if arr.dtype.kind == "f"}
+    timeout = plan.system.options.timeout
+    n, started = plan.n, time.perf_counter()
+    try:
+        for k0 in range(0, n, _CHECK_EVERY):
+            k1 = min(k0 + _CHECK_EVERY, n)
+            loop.run(k0, k1)
+            check_finite(plan.grid, floats, k1 if k1 == n else k1 - 1)
+            wall_check(wall, timeout, plan.t0 + k1 * plan.h)
+        if n == 0:
+            loop.run(0, 0)
+            check_finite(plan.grid, floats, 0)
+    except FMUStop as stop:
+        k = int(loop.fail_k.value)
+        last = _finish_step(plan, exchange, rec_pairs, pre, advance, k, loop.fail_block, stop)
+        check_finite(plan.grid, floats, last)
+        return last, _stop(stop), time.perf_counter() - started
     return n, None, time.perf_counter() - started
 
 
@@ -296,6 +327,7 @@ def build_result(
         "order": opts.order,
         "coupling": opts.coupling,
         "solver": opts.solver,
+        "loop": plan.loop_kind,
         "loop_seconds": loop_seconds,
         "wall_seconds": wall_seconds,
         "steps_per_second": steps / loop_seconds if loop_seconds > 0 and steps else None,

@@ -1,0 +1,255 @@
+"""The Jacobi communication steps of an all-FMI-2-CS system as one compiled loop.
+
+Where every block is an FMI 2 Co-Simulation FMU exchanging Real/Integer values, a step of
+:mod:`.runner`'s Jacobi loop is a fixed program — connection copies, ``fmi2Set/GetReal``
+(``Integer``) on the prepared buffers, the record copies, ``fmi2DoStep`` and the reads after
+it. :class:`CompiledLoop` hands that program (the FMUs' own C function pointers and the
+NumPy/ctypes arrays' addresses) to a small C loop (``c/cloop.c``, compiled once per process
+with the C compiler of :func:`~dmeda_ctrl.fmu.build.find_compiler`), which runs a chunk of
+steps without returning to Python: the same calls in the same order, so the same numbers.
+A failing call returns to Python, which raises what the Python loop raises. Without a C
+compiler (or with ``DMEDA_FMU_COMPILED_LOOP=0``) the runner keeps its Python loop.
+"""
+
+from __future__ import annotations
+
+import atexit
+import ctypes
+import functools
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dmeda_ctrl.errors import FMUError
+
+from .blocks import FMUBlock
+from .plan import RunPlan
+
+__all__ = ["CompiledLoop", "compiled_loop"]
+
+_COPY, _XFER, _STEP, _RECORD = 0, 1, 2, 3
+_TYPES = ("Float64", "Int32")
+
+
+class _Op(ctypes.Structure):
+    _fields_ = [
+        ("kind", ctypes.c_int),
+        ("fn", ctypes.c_void_p),
+        ("c", ctypes.c_void_p),
+        ("a", ctypes.c_void_p),
+        ("b", ctypes.c_void_p),
+        ("n", ctypes.c_size_t),
+    ]
+
+
+@functools.cache
+def _library() -> Any:
+    """The compiled loop (once per process), or the reason it is unavailable (a str)."""
+    from .build import find_compiler
+
+    try:
+        cc = find_compiler()
+    except Exception as exc:  # noqa: BLE001 - any missing compiler: the Python loop runs
+        return f"no C compiler ({exc})"
+    folder = Path(tempfile.mkdtemp(prefix="dmeda_cloop_"))
+    atexit.register(shutil.rmtree, folder, True)
+    src, out = Path(__file__).with_name("c") / "cloop.c", folder / "cloop.so"
+    cmd = [cc, "-shared", "-fPIC", "-O2", str(src), "-o", str(out)]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"the C compiler could not be run ({exc})"
+    if proc.returncode != 0:
+        return f"compiling the loop failed: {proc.stderr.strip()[:200]}"
+    lib = ctypes.CDLL(str(out))
+    fn = lib.dmeda_cloop_run
+    p_op = ctypes.POINTER(_Op)
+    fn.argtypes = [p_op, ctypes.c_int, p_op, ctypes.c_int, p_op, ctypes.c_int, ctypes.c_double]
+    fn.argtypes += [ctypes.c_double, ctypes.c_long, ctypes.c_long, ctypes.c_long]
+    fn.argtypes += [ctypes.POINTER(ctypes.c_long), ctypes.POINTER(ctypes.c_int)]
+    fn.restype = ctypes.c_int
+    return fn
+
+
+def _addr(fn: Any) -> int:
+    return int(ctypes.cast(fn, ctypes.c_void_p).value or 0)
+
+
+def _ptr(arr: np.ndarray, sl: slice) -> tuple[int, int]:
+    start = sl.start or 0
+    stop = arr.size if sl.stop is None else sl.stop
+    return arr.ctypes.data + start * arr.itemsize, (stop - start) * arr.itemsize
+
+
+def why_not(plan: RunPlan) -> str | None:
+    """Why *plan* cannot run compiled (None: it can).
+
+    Parameters
+    ----------
+    plan : RunPlan
+        A prepared, initialised plan.
+
+    Returns
+    -------
+    str or None
+    """
+    if os.environ.get("DMEDA_FMU_COMPILED_LOOP", "1") == "0":
+        return "DMEDA_FMU_COMPILED_LOOP=0"
+    opts = plan.system.options
+    if opts.order != "jacobi" or opts.coupling != "zoh":
+        return f"{opts.order}/{opts.coupling} runs in Python"
+    for b in plan.blocks:
+        if not isinstance(b, FMUBlock) or b.interface != "CS" or b.adapter.fmi3:
+            return f"{b.name} is not an FMI 2 Co-Simulation FMU"
+        ins, outs = b.exchange_buffers()
+        bad = [buf.type for buf in ins + outs if buf.type not in _TYPES]
+        if bad:
+            return f"{b.name} exchanges {bad[0]} values"
+    for copies in plan.copies.values():
+        for c in copies:
+            if getattr(c, "table", False) or c.spec[1].step not in (None, 1):  # type: ignore[attr-defined]
+                return "a connection is not a plain copy"
+    lib = _library()
+    return lib if isinstance(lib, str) else None
+
+
+class CompiledLoop:
+    """The prepared program of a plan's Jacobi steps (see the module docstring).
+
+    Parameters
+    ----------
+    plan : RunPlan
+        A prepared, initialised plan :func:`why_not` accepts.
+    recs : list
+        ``(key, live view, record array)`` of the run.
+    reads : list of bool
+        Per block (plan order): read the outputs after ``doStep``.
+    """
+
+    def __init__(self, plan: RunPlan, recs: list[Any], reads: list[bool]) -> None:
+        self.plan = plan
+        self.fmus: list[FMUBlock] = [b for b in plan.blocks if isinstance(b, FMUBlock)]
+        by_name = {b.name: b for b in self.fmus}
+        if len(self.fmus) != len(plan.blocks):
+            raise FMUError("the compiled loop runs FMU blocks only")  # why_not refuses before
+        self._fn = _library()
+        ex: list[tuple[Any, ...]] = []
+        self._fail: list[tuple[str, Any]] = []  # per op: what to raise on a failed status
+        for _ in range(plan.passes):
+            for b in plan.ft_blocks:
+                self._exchange(ex, by_name[b.name], refresh=True)
+        for b in plan.other:
+            if plan.copies[b.name]:
+                self._exchange(ex, by_name[b.name], refresh=False)
+        rec = []
+        for _, view, arr in recs:
+            if not (arr.flags.c_contiguous and view.flags.c_contiguous and arr.dtype == view.dtype):
+                raise FMUError("record arrays must be contiguous")  # not reached: plan.records
+            rec.append((_RECORD, 0, 0, arr.ctypes.data, view.ctypes.data, view.nbytes))
+            self._fail.append(("record", None))
+        adv: list[tuple[Any, ...]] = []
+        for i, (fb, read) in enumerate(zip(self.fmus, reads)):
+            fmu = fb.adapter
+            adv.append((_STEP, _addr(fmu._do_step), fmu._c, 0, 0, 0))
+            self._fail.append(("step", (i, fb)))
+            if read:
+                for buf in fb.exchange_buffers()[1]:
+                    self._xfer(adv, fb, buf, get=True)
+        self._keep = [ex, rec, adv]
+        self._ex, self._rec, self._adv = (self._ops(x) for x in (ex, rec, adv))
+        self._n = (len(ex), len(rec), len(adv))
+        self.fail_k, self.fail_block = ctypes.c_long(-1), -1
+        self._fail_op = ctypes.c_int(-1)
+
+    def _exchange(self, ex: list[tuple[Any, ...]], b: FMUBlock, refresh: bool) -> None:
+        for c in self.plan.copies[b.name]:
+            d_arr, d_sl, s_arr, s_sl = c.spec[4], c.spec[1], c.spec[5], c.spec[3]  # type: ignore[attr-defined]
+            (d, nd), (s, ns) = _ptr(d_arr, d_sl), _ptr(s_arr, s_sl)
+            ex.append((_COPY, 0, 0, d, s, min(nd, ns)))
+            self._fail.append(("copy", None))
+        ins, outs = b.exchange_buffers()
+        for buf in ins:
+            self._xfer(ex, b, buf, get=False)
+        if refresh:
+            for buf in outs:
+                self._xfer(ex, b, buf, get=True)
+
+    def _xfer(self, ops: list[tuple[Any, ...]], b: FMUBlock, buf: Any, get: bool) -> None:
+        if buf.n_vr == 0:
+            return
+        fn, what = b.adapter._accessor(buf, get)
+        ops.append(
+            (_XFER, _addr(fn), b.adapter._c, ctypes.addressof(buf.vr), ctypes.addressof(buf.values), buf.n_vr)
+        )
+        self._fail.append(("xfer", (b, what)))
+
+    @staticmethod
+    def _ops(ops: list[tuple[Any, ...]]) -> Any:
+        arr = (_Op * max(len(ops), 1))()
+        for o, (kind, fn, c, a, b, n) in zip(arr, ops):
+            o.kind, o.fn, o.c, o.a, o.b, o.n = kind, fn, c, a, b, n
+        return arr
+
+    def run(self, k0: int, k1: int) -> None:
+        """Steps ``k0 .. k1-1`` (and the last point's exchange and record when ``k1`` is the end).
+
+        Parameters
+        ----------
+        k0, k1 : int
+            First and one-past-last step.
+
+        Raises
+        ------
+        FMUStop
+            An FMU stopped (terminate/discard): ``fail_k``/``fail_block`` say where.
+        FMUError
+            A get/set call failed.
+        """
+        plan = self.plan
+        n_ex, n_rec, n_adv = self._n
+        status = self._fn(
+            self._ex, n_ex, self._rec, n_rec, self._adv, n_adv, plan.t0, plan.h, k0, k1, plan.n,
+            ctypes.byref(self.fail_k), ctypes.byref(self._fail_op),
+        )  # fmt: skip
+        done = k1 if not status else int(self.fail_k.value)
+        for b in self.fmus:
+            b.adapter.time = plan.t0 + done * plan.h
+        if status:
+            self._raise(status, int(self.fail_k.value), int(self._fail_op.value))
+
+    def _raise(self, status: int, k: int, op: int) -> None:
+        kind, what = self._fail[op]
+        t, h = self.plan.t0 + k * self.plan.h, self.plan.h
+        if kind == "step":
+            self.fail_block, b = what
+            b.adapter._cs2_outcome(status, t, h)
+        b, name = what
+        b.adapter._check(status, name)
+
+
+def compiled_loop(plan: RunPlan, recs: list[Any], reads: list[bool]) -> tuple[CompiledLoop | None, str]:
+    """A :class:`CompiledLoop` for *plan*, or None and the reason the Python loop runs.
+
+    Parameters
+    ----------
+    plan : RunPlan
+        A prepared, initialised plan.
+    recs : list
+        ``(key, live view, record array)`` of the run.
+    reads : list of bool
+        Per block (plan order): read the outputs after ``doStep``.
+
+    Returns
+    -------
+    tuple
+        ``(loop or None, "compiled" or the reason)``.
+    """
+    reason = why_not(plan)
+    if reason is not None:
+        return None, reason
+    return CompiledLoop(plan, recs, reads), "compiled"

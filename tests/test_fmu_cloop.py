@@ -1,0 +1,64 @@
+"""dmeda_ctrl.fmu.cloop: the compiled Jacobi loop gives the Python loop's numbers bit for bit."""
+
+from __future__ import annotations
+
+import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
+import numpy as np
+import pytest
+
+from dmeda_ctrl.fmu.blocks import FMUBlock
+from dmeda_ctrl.fmu.system import System, SystemOptions
+
+
+def _chain(version=2, **options):
+    ref = cache.reference_fmu
+    blocks = [
+        FMUBlock("vdp", ref("VanDerPol", version), interface="CS"),
+        FMUBlock("ft1", ref("Feedthrough", version), interface="CS"),
+        FMUBlock("ft2", ref("Feedthrough", version), interface="CS"),
+    ]
+    conns = [
+        ("vdp.x0", "ft1.Float64_continuous_input"),
+        ("ft1.Float64_continuous_output", "ft2.Float64_continuous_input"),
+        ("vdp.x1", "ft2.Float64_discrete_input"),
+    ]
+    with System(blocks, conns, options=SystemOptions(**options)) as s:
+        return s.run(0.7, 1e-3)  # 700 steps: two full chunks of 256 and a partial one
+
+
+def _same(a, b):
+    assert a.outputs.keys() == b.outputs.keys() and np.array_equal(a.time, b.time)
+    for k in a.outputs:
+        assert np.array_equal(a.outputs[k], b.outputs[k]), k
+
+
+def test_compiled_chain_equals_the_python_loop_bitwise(monkeypatch):
+    fast = _chain()
+    assert fast.meta["loop"] == "compiled" and fast.complete and fast.time.size == 701
+    monkeypatch.setenv("DMEDA_FMU_COMPILED_LOOP", "0")
+    slow = _chain()
+    assert slow.meta["loop"] == "python (DMEDA_FMU_COMPILED_LOOP=0)"
+    _same(fast, slow)
+    assert np.array_equal(fast.outputs["ft2.Float64_continuous_output"], fast.outputs["vdp.x0"])
+    assert np.ptp(fast.outputs["vdp.x0"]) > 0.1
+
+
+@pytest.mark.parametrize("env", ["1", "0"])
+def test_terminate_request_stops_both_loops_alike(monkeypatch, env):
+    """Stair (FMI 2 CS) asks to terminate at t = 9 s: the same rows and stop facts either way."""
+    monkeypatch.setenv("DMEDA_FMU_COMPILED_LOOP", env)
+    opts = SystemOptions(record=("m.counter",))
+    with System([FMUBlock("m", cache.reference_fmu("Stair", 2), interface="CS")], options=opts) as s:
+        res = s.run(12.0, 0.2)
+    assert res.meta["loop"] == ("compiled" if env == "1" else "python (DMEDA_FMU_COMPILED_LOOP=0)")
+    assert res.stopped["kind"] == "terminate" and res.time[-1] == pytest.approx(9.0, abs=1e-12)
+    assert res.outputs["m.counter"][-1] == 10 and res.outputs["m.counter"][25] == 6
+
+
+def test_systems_the_compiled_loop_does_not_take_say_why():
+    assert _chain(version=3).meta["loop"] == "python (vdp is not an FMI 2 Co-Simulation FMU)"
+    assert _chain(order="gauss-seidel").meta["loop"] == "python"
+    ref = cache.reference_fmu("Feedthrough", 2)
+    blocks = [FMUBlock("a", ref, interface="CS"), FMUBlock("b", ref, interface="CS")]
+    with System(blocks, [("a.Boolean_output", "b.Boolean_input")]) as s:
+        assert s.run(0.01, 1e-3).meta["loop"] == "python (a exchanges Boolean values)"
