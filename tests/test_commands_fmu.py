@@ -393,3 +393,33 @@ def test_export_model_kind_bad_input_one_line_exit_2(cli, tmp_path, argv, messag
     err = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(err) == 1 and message in err[0], proc.stderr
     assert not out.exists() and proc.stdout == ""
+
+
+def test_cosim_record_selects_outputs_and_is_refused_where_it_does_not_apply(cli, tmp_path):
+    """--record adds Int outputs to the CSV; a pattern matching nothing and the plant mode exit 2."""
+    (tmp_path / "stair.fmu").write_bytes(cache.reference_fmu("Stair", 2).read_bytes())
+    toml = tmp_path / "s.toml"
+    toml.write_text(
+        '[fmus]\nstair = { path = "stair.fmu", interface = "CS" }\n[simulation]\nstep = 0.5\nduration = 2\n'
+    )
+    csv, npz = tmp_path / "s.csv", tmp_path / "s.npz"
+    proc = cli("fmu", "cosim", "--system", str(toml), "--csv", str(csv))
+    assert proc.returncode == 0, proc.stderr
+    assert csv.read_text().splitlines()[0] == "time"  # the counter is Int32 and unconnected
+    proc = cli("fmu", "cosim", "--system", str(toml), "--csv", str(npz), "--record", "stair.count*")
+    assert proc.returncode == 0, proc.stderr
+    with np.load(npz) as z:
+        assert list(z.files) == ["time", "stair.counter"] and z["stair.counter"].tolist() == [
+            1,
+            1,
+            2,
+            2,
+            3,
+        ]  # floor(t) + 1
+    proc = cli(
+        "fmu", "cosim", "--system", str(toml), "--record", "stair.x*", "--csv", str(tmp_path / "n.csv")
+    )
+    assert proc.returncode == 2 and "record pattern 'stair.x*' matches no FMU output" in proc.stderr
+    assert not (tmp_path / "n.csv").exists()
+    proc = cli("fmu", "cosim", str(tmp_path / "stair.fmu"), "--record", "plant.*")
+    assert proc.returncode == 2 and "--record applies to --system" in proc.stderr
