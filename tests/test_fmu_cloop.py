@@ -62,3 +62,17 @@ def test_systems_the_compiled_loop_does_not_take_say_why():
     blocks = [FMUBlock("a", ref, interface="CS"), FMUBlock("b", ref, interface="CS")]
     with System(blocks, [("a.Boolean_output", "b.Boolean_input")]) as s:
         assert s.run(0.01, 1e-3).meta["loop"] == "python (a exchanges Boolean values)"
+
+
+def test_a_grid_other_than_t0_plus_k_h_runs_in_python():
+    """The C loop computes t = t0 + k h: a plan whose last point differs (a shortened last step) is refused."""
+    from types import SimpleNamespace
+
+    from dmeda_ctrl.fmu.cloop import why_not
+
+    opts = SimpleNamespace(options=SystemOptions())
+    grid = np.array([0.0, 0.3, 0.6, 0.9, 1.0])
+    plan = SimpleNamespace(system=opts, t0=0.0, h=0.3, n=4, grid=grid, blocks=[], copies={})
+    assert why_not(plan) == "the communication points are not t0 + k h (a shortened last step)"
+    plan.grid = 0.3 * np.arange(5)
+    assert why_not(plan) is None  # (no blocks: nothing else to refuse)

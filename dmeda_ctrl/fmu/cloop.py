@@ -103,6 +103,9 @@ def why_not(plan: RunPlan) -> str | None:
     opts = plan.system.options
     if opts.order != "jacobi" or opts.coupling != "zoh":
         return f"{opts.order}/{opts.coupling} runs in Python"
+    last = plan.t0 + plan.n * plan.h
+    if plan.grid.size != plan.n + 1 or float(plan.grid[-1]) != last:
+        return "the communication points are not t0 + k h (a shortened last step)"
     for b in plan.blocks:
         if not isinstance(b, FMUBlock) or b.interface != "CS" or b.adapter.fmi3:
             return f"{b.name} is not an FMI 2 Co-Simulation FMU"
