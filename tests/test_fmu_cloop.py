@@ -55,9 +55,17 @@ def test_terminate_request_stops_both_loops_alike(monkeypatch, env):
     assert res.outputs["m.counter"][-1] == 10 and res.outputs["m.counter"][25] == 6
 
 
+@pytest.mark.parametrize("sequence", [(), ("ft2", "ft1", "vdp")])
+def test_compiled_gauss_seidel_equals_the_python_loop_bitwise(monkeypatch, sequence):
+    """Gauss–Seidel (each block's inputs set just before its step), in both sequences."""
+    fast = _chain(order="gauss-seidel", sequence=sequence)
+    assert fast.meta["loop"] == "compiled"
+    monkeypatch.setenv("DMEDA_FMU_COMPILED_LOOP", "0")
+    _same(fast, _chain(order="gauss-seidel", sequence=sequence))
+
+
 def test_systems_the_compiled_loop_does_not_take_say_why():
     assert _chain(version=3).meta["loop"] == "python (vdp is not an FMI 2 Co-Simulation FMU)"
-    assert _chain(order="gauss-seidel").meta["loop"] == "python"
     ref = cache.reference_fmu("Feedthrough", 2)
     blocks = [FMUBlock("a", ref, interface="CS"), FMUBlock("b", ref, interface="CS")]
     with System(blocks, [("a.Boolean_output", "b.Boolean_input")]) as s:

@@ -1,9 +1,9 @@
-"""The Jacobi communication steps of an all-FMI-2-CS system as one compiled loop.
+"""The communication steps (Jacobi or Gauss–Seidel) of an all-FMI-2-CS system as one compiled loop.
 
 Where every block is an FMI 2 Co-Simulation FMU exchanging Real/Integer values, a step of
-:mod:`.runner`'s Jacobi loop is a fixed program — connection copies, ``fmi2Set/GetReal``
-(``Integer``) on the prepared buffers, the record copies, ``fmi2DoStep`` and the reads after
-it. :class:`CompiledLoop` hands that program (the FMUs' own C function pointers and the
+:mod:`.runner`'s zero-order-hold loop is a fixed program — connection copies,
+``fmi2Set/GetReal`` (``Integer``) on the prepared buffers, the record copies, ``fmi2DoStep``
+and the reads after it (Gauss–Seidel: each FMU's input copies and sets just before its step). :class:`CompiledLoop` hands that program (the FMUs' own C function pointers and the
 NumPy/ctypes arrays' addresses) to a small C loop (``c/cloop.c``, compiled once per process
 with the C compiler of :func:`~dmeda_ctrl.fmu.build.find_compiler`), which runs a chunk of
 steps without returning to Python: the same calls in the same order, so the same numbers.
@@ -101,8 +101,8 @@ def why_not(plan: RunPlan) -> str | None:
     if os.environ.get("DMEDA_FMU_COMPILED_LOOP", "1") == "0":
         return "DMEDA_FMU_COMPILED_LOOP=0"
     opts = plan.system.options
-    if opts.order != "jacobi" or opts.coupling != "zoh":
-        return f"{opts.order}/{opts.coupling} runs in Python"
+    if opts.coupling != "zoh":
+        return f"coupling {opts.coupling} runs in Python"
     last = plan.t0 + plan.n * plan.h
     if plan.grid.size != plan.n + 1 or float(plan.grid[-1]) != last:
         return "the communication points are not t0 + k h (a shortened last step)"
@@ -130,11 +130,17 @@ class CompiledLoop:
         A prepared, initialised plan :func:`why_not` accepts.
     recs : list
         ``(key, live view, record array)`` of the run.
+    seq : list of Block
+        The blocks in stepping order (Gauss–Seidel: the sequence; Jacobi: the plan's).
     reads : list of bool
-        Per block (plan order): read the outputs after ``doStep``.
+        Per block of *seq*: read the outputs after ``doStep``.
+    gauss_seidel : bool
+        Copy and set each block's inputs just before its step (the latest values).
     """
 
-    def __init__(self, plan: RunPlan, recs: list[Any], reads: list[bool]) -> None:
+    def __init__(
+        self, plan: RunPlan, recs: list[Any], seq: list[Any], reads: list[bool], gauss_seidel: bool = False
+    ) -> None:
         self.plan = plan
         self.fmus: list[FMUBlock] = [b for b in plan.blocks if isinstance(b, FMUBlock)]
         by_name = {b.name: b for b in self.fmus}
@@ -156,7 +162,10 @@ class CompiledLoop:
             rec.append((_RECORD, 0, 0, arr.ctypes.data, view.ctypes.data, view.nbytes))
             self._fail.append(("record", None))
         adv: list[tuple[Any, ...]] = []
-        for i, (fb, read) in enumerate(zip(self.fmus, reads)):
+        for i, (blk, read) in enumerate(zip(seq, reads)):
+            fb = by_name[blk.name]
+            if gauss_seidel and plan.copies[fb.name]:
+                self._pull(adv, fb)
             fmu = fb.adapter
             adv.append((_STEP, _addr(fmu._do_step), fmu._c, 0, 0, 0))
             self._fail.append(("step", (i, fb)))
@@ -170,6 +179,13 @@ class CompiledLoop:
         self._fail_op = ctypes.c_int(-1)
 
     def _exchange(self, ex: list[tuple[Any, ...]], b: FMUBlock, refresh: bool) -> None:
+        ins, outs = self._pull(ex, b)
+        if refresh:
+            for buf in outs:
+                self._xfer(ex, b, buf, get=True)
+
+    def _pull(self, ex: list[tuple[Any, ...]], b: FMUBlock) -> tuple[list[Any], list[Any]]:
+        """The copies into *b*'s inputs and their set calls; returns *b*'s buffers."""
         for c in self.plan.copies[b.name]:
             d_arr, d_sl, s_arr, s_sl = c.spec[4], c.spec[1], c.spec[5], c.spec[3]  # type: ignore[attr-defined]
             (d, nd), (s, ns) = _ptr(d_arr, d_sl), _ptr(s_arr, s_sl)
@@ -178,9 +194,7 @@ class CompiledLoop:
         ins, outs = b.exchange_buffers()
         for buf in ins:
             self._xfer(ex, b, buf, get=False)
-        if refresh:
-            for buf in outs:
-                self._xfer(ex, b, buf, get=True)
+        return ins, outs
 
     def _xfer(self, ops: list[tuple[Any, ...]], b: FMUBlock, buf: Any, get: bool) -> None:
         if buf.n_vr == 0:
@@ -235,7 +249,9 @@ class CompiledLoop:
         b.adapter._check(status, name)
 
 
-def compiled_loop(plan: RunPlan, recs: list[Any], reads: list[bool]) -> tuple[CompiledLoop | None, str]:
+def compiled_loop(
+    plan: RunPlan, recs: list[Any], seq: list[Any], reads: list[bool], gauss_seidel: bool = False
+) -> tuple[CompiledLoop | None, str]:
     """A :class:`CompiledLoop` for *plan*, or None and the reason the Python loop runs.
 
     Parameters
@@ -244,8 +260,12 @@ def compiled_loop(plan: RunPlan, recs: list[Any], reads: list[bool]) -> tuple[Co
         A prepared, initialised plan.
     recs : list
         ``(key, live view, record array)`` of the run.
+    seq : list of Block
+        The blocks in stepping order.
     reads : list of bool
-        Per block (plan order): read the outputs after ``doStep``.
+        Per block of *seq*: read the outputs after ``doStep``.
+    gauss_seidel : bool
+        Gauss–Seidel: each block's inputs copied and set just before its step.
 
     Returns
     -------
@@ -255,4 +275,4 @@ def compiled_loop(plan: RunPlan, recs: list[Any], reads: list[bool]) -> tuple[Co
     reason = why_not(plan)
     if reason is not None:
         return None, reason
-    return CompiledLoop(plan, recs, reads), "compiled"
+    return CompiledLoop(plan, recs, seq, reads, gauss_seidel), "compiled"

@@ -97,11 +97,10 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
     t0, h, n = plan.t0, plan.h, plan.n
     timeout = plan.system.options.timeout
     floats = {key: arr for key, _, arr in recs if arr.dtype.kind == "f"}
-    if not gs:
-        loop, why = compiled_loop(plan, recs, [b.name not in ft for b in seq])
-        plan.loop_kind = "compiled" if loop is not None else f"python ({why})"
-        if loop is not None:
-            return _loop_compiled(plan, loop, recs, wall, (exchange, rec_pairs, pre, advance))
+    loop, why = compiled_loop(plan, recs, seq, [gs or b.name not in ft for b in seq], gs)
+    plan.loop_kind = "compiled" if loop is not None else f"python ({why})"
+    if loop is not None:
+        return _loop_compiled(plan, loop, recs, wall, (exchange, rec_pairs, pre, advance))
     started = time.perf_counter()
     last, k, i = -1, 0, 0
     try:

@@ -21,7 +21,8 @@ typedef struct {
 } op_t;
 
 /* Run steps k0..k1-1 (exchange at t_k, record row k, advance), then, when k1 == n_final,
- * the exchange and record at t_n. Returns 0, or the failing status with *fail_k and
+ * the exchange and record at t_n. Advance ops: Gauss-Seidel input copies and sets, doStep,
+ * reads. Returns 0, or the failing status with *fail_k and
  * *fail_op (index into the concatenation exchange | record | advance). */
 __attribute__((visibility("default"))) int dmeda_cloop_run(
     const op_t *ex, int n_ex, const op_t *rec, int n_rec, const op_t *adv, int n_adv,
@@ -47,6 +48,7 @@ __attribute__((visibility("default"))) int dmeda_cloop_run(
         for (int i = 0; i < n_adv; ++i) {
             const op_t *o = &adv[i];
             int s;
+            if (o->kind == OP_COPY) { memcpy(o->a, o->b, o->n); continue; }
             if (o->kind == OP_STEP) s = ((step_f)o->fn)(o->c, t, h, 1);
             else s = ((xfer_f)o->fn)(o->c, (const unsigned int *)o->a, o->n, o->b);
             if (s > 1) { *fail_k = k; *fail_op = n_ex + n_rec + i; return s; }
