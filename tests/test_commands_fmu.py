@@ -364,7 +364,7 @@ def test_cosim_system_terminate_request_is_a_clean_stop(cli, tmp_path):
         '[fmus]\nstair = { path = "stair.fmu", interface = "CS" }\n[simulation]\nstep = 0.5\nduration = 20\n'
     )
     csv = tmp_path / "s.csv"
-    proc = cli("fmu", "cosim", "--system", str(toml), "--csv", str(csv), "--json")
+    proc = cli("fmu", "cosim", "--system", str(toml), "--csv", str(csv), "--json", "--record", "stair.*")
     assert proc.returncode == 0, proc.stderr
     assert "stopped early: stair requested termination at t = 9 s" in proc.stderr
     out = json.loads(proc.stdout)
@@ -526,3 +526,33 @@ def test_cosim_plant_compare_uses_the_points_both_runs_have(cli):
         assert proc.returncode == 0, proc.stderr
         out[duration] = json.loads(proc.stdout)["native_max_position_difference"]
     assert 0 < out["0.01"] == out["0.009"] < 1e-5
+
+
+def test_cosim_record_selects_outputs_and_is_refused_where_it_does_not_apply(cli, tmp_path):
+    """--record adds Int outputs to the CSV; a pattern matching nothing and the plant mode exit 2."""
+    (tmp_path / "stair.fmu").write_bytes(cache.reference_fmu("Stair", 2).read_bytes())
+    toml = tmp_path / "s.toml"
+    toml.write_text(
+        '[fmus]\nstair = { path = "stair.fmu", interface = "CS" }\n[simulation]\nstep = 0.5\nduration = 2\n'
+    )
+    csv, npz = tmp_path / "s.csv", tmp_path / "s.npz"
+    proc = cli("fmu", "cosim", "--system", str(toml), "--csv", str(csv))
+    assert proc.returncode == 0, proc.stderr
+    assert csv.read_text().splitlines()[0] == "time"  # the counter is Int32 and unconnected
+    proc = cli("fmu", "cosim", "--system", str(toml), "--csv", str(npz), "--record", "stair.count*")
+    assert proc.returncode == 0, proc.stderr
+    with np.load(npz) as z:
+        assert list(z.files) == ["time", "stair.counter"] and z["stair.counter"].tolist() == [
+            1,
+            1,
+            2,
+            2,
+            3,
+        ]  # floor(t) + 1
+    proc = cli(
+        "fmu", "cosim", "--system", str(toml), "--record", "stair.x*", "--csv", str(tmp_path / "n.csv")
+    )
+    assert proc.returncode == 2 and "record pattern 'stair.x*' matches no FMU output" in proc.stderr
+    assert not (tmp_path / "n.csv").exists()
+    proc = cli("fmu", "cosim", str(tmp_path / "stair.fmu"), "--record", "plant.*")
+    assert proc.returncode == 2 and "--record applies to --system" in proc.stderr

@@ -318,6 +318,7 @@ class FMUBlock(Block):
         self.init_info: Any = None
         self._finished = False
         self._connected_inputs: list[str] = []
+        self._read_outputs: list[str] | None = None
         exp = md.defaultExperiment
         self.default_step = float(exp.stepSize) if exp is not None and exp.stepSize else None
 
@@ -399,7 +400,8 @@ class FMUBlock(Block):
         self._options = dict(options)
         self._t0, self._h = t0, h
         self._in = {n: b for b in fmu.buffers(self._connected_inputs) for n in b.offsets}
-        out_names = [o for o in self.outputs if self.info[o].type not in ("Clock", "Binary")]
+        chosen = self.outputs if self._read_outputs is None else self._read_outputs
+        out_names = [o for o in chosen if self.info[o].type not in ("Clock", "Binary")]
         self._out_bufs = fmu.buffers(out_names)
         self._out = {n: b for b in self._out_bufs for n in b.offsets}
         self._getters = [fmu.getter(b) for b in self._out_bufs]
@@ -413,6 +415,16 @@ class FMUBlock(Block):
                     b.view[b.offsets[v.name]] = v.start if isinstance(v.start, list) else [v.start]
         self._read()
 
+    def exchange_buffers(self) -> tuple[list[ValueBuffer], list[ValueBuffer]]:
+        """The value buffers :meth:`send` sets (in order) and :meth:`refresh` reads (after :meth:`prepare`).
+
+        Returns
+        -------
+        tuple
+            ``(input buffers, output buffers)``.
+        """
+        return list({id(b): b for b in self._in.values()}.values()), list(self._out_bufs)
+
     def connect_inputs(self, names: Sequence[str]) -> None:
         """Declare which inputs the system drives (before :meth:`prepare`).
 
@@ -422,6 +434,16 @@ class FMUBlock(Block):
             Connected input names.
         """
         self._connected_inputs = list(names)
+
+    def select_outputs(self, names: Sequence[str] | None) -> None:
+        """Read (and record) only the outputs *names* at each step (before :meth:`prepare`).
+
+        Parameters
+        ----------
+        names : sequence of str or None
+            Outputs the system needs (connected or recorded); None: every output.
+        """
+        self._read_outputs = None if names is None else [o for o in self.outputs if o in set(names)]
 
     def _read(self) -> None:
         for g in self._getters:
@@ -552,8 +574,15 @@ class FMUBlock(Block):
 
         return read
 
-    def advance(self) -> Callable[[int, float, float], None]:
+    def advance(self, read: bool = True) -> Callable[[int, float, float], None]:
         """``doStep`` (CS) or the master-side ME integration with events, then read the outputs.
+
+        Parameters
+        ----------
+        read : bool
+            Read the outputs after the step. A Jacobi master skips it for a CS FMU with
+            direct feedthrough: the exchange at the next point reads them after setting
+            the inputs anyway.
 
         Returns
         -------
@@ -563,6 +592,8 @@ class FMUBlock(Block):
         getters = self._getters
         if self.interface == "CS":
             do_step = self.adapter.do_step
+            if not read:
+                return lambda k, t, h: do_step(t, h)
             if len(getters) == 1:
                 return self.adapter.cs_stepper(self._out_bufs[0])
 

@@ -109,6 +109,8 @@ class RunPlan:
         if self.short_k >= 0:
             self.grid[-1] = (t0 + self.short_k * h) + self.h_last
         self.options = dict(system.options.__dict__)
+        #: "compiled" (the C loop of :mod:`.cloop`) or "python (why)", set by the run loop
+        self.loop_kind = "python"
 
     def step_at(self, k: int) -> float:
         """Length of communication step *k* [s].
