@@ -52,7 +52,7 @@ from dmeda_ctrl.options import require_int, require_positive
 from dmeda_ctrl.rng import make_rng
 
 from .distributions import DISTRIBUTIONS, Distribution, parse_distribution, parse_distribution_list
-from .robustness_tasks import EXECUTORS, TASK_RUNS, check_executor, evaluate_study
+from .robustness_tasks import EXECUTORS, TASK_RUNS, LoopRecipe, check_executor, evaluate_study
 
 __all__ = [
     "DISTRIBUTIONS",
@@ -63,6 +63,8 @@ __all__ = [
     "parse_distributions",
     "parameter_bounds",
     "LoopSpec",
+    "LoopRecipe",
+    "check_metric",
     "sample_parameters",
     "RobustnessResult",
     "WorstCase",
@@ -138,11 +140,32 @@ def parameter_bounds(loop: ClosedLoop, names: Sequence[str]) -> dict[str, tuple[
     return {n: (loop.parameters.signal(n).minimum, loop.parameters.signal(n).maximum) for n in names}
 
 
-def _check_span(spec: LoopSpec, duration: float) -> None:
-    if spec.reference_span is not None and duration > spec.reference_span:
-        raise ConfigError(
-            f"runs of {duration:g} s exceed the loop's reference_span of {spec.reference_span:g} s"
-        )
+def _check_span(spec: LoopRecipe, duration: float) -> None:
+    span = getattr(spec, "reference_span", None)
+    if span is not None and duration > span:
+        raise ConfigError(f"runs of {duration:g} s exceed the loop's reference_span of {span:g} s")
+
+
+def check_metric(spec: LoopRecipe, metric: str) -> None:
+    """Refuse a metric the runs of *spec* do not have ("did you mean").
+
+    Parameters
+    ----------
+    spec : LoopRecipe
+        The study's recipe (its ``metric_names``).
+    metric : str
+        The ranking / worst-case metric.
+
+    Raises
+    ------
+    ConfigError
+        An unknown metric.
+    """
+    names = tuple(spec.metric_names)
+    if metric not in names:
+        close = difflib.get_close_matches(metric, names, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ConfigError(f"unknown metric {metric!r}{hint} valid: {', '.join(names)}")
 
 
 _LOOPS: dict[LoopSpec, ClosedLoop] = {}
@@ -177,6 +200,63 @@ class LoopSpec:
     disturbance: str = "constant"
     options: ClosedLoopOptions = field(default_factory=ClosedLoopOptions)
     reference_span: float | None = None
+
+    #: Metrics of the runs, and those drawn as histograms.
+    metric_names = METRIC_NAMES
+    histogram_metrics = (
+        "position_error_max",
+        "steady_position_error_max",
+        "disturbance_estimate_error_max",
+        "overshoot_percent",
+    )
+    default_metric = "position_error_max"
+
+    def run_batch(
+        self,
+        params: np.ndarray,
+        settings: dict[str, Any],
+        seeds: list[int | None] | None = None,
+        stop: threading.Event | None = None,
+    ) -> BatchResult:
+        """The runs of *params* (:func:`~dmeda_ctrl.models.batch.simulate_batch`).
+
+        Parameters
+        ----------
+        params : ndarray (k, n_p)
+            Parameter sets.
+        settings : dict
+            ``duration``, ``dt``, ``initial_offset``, ``threads`` (and ``runs_per_call``).
+        seeds : list, optional
+            Noise seeds per run (used when the loop has noise).
+        stop : threading.Event, optional
+            Ends the batch early.
+
+        Returns
+        -------
+        BatchResult
+        """
+        loop = self.build()
+        noisy = loop.options.noise > 0
+        return simulate_batch(
+            loop,
+            params,
+            settings["duration"],
+            settings["dt"],
+            initial_offset=settings["initial_offset"],
+            seeds=[int(s) for s in seeds if s is not None] if noisy and seeds is not None else None,
+            threads=settings["threads"],
+            runs_per_call=settings.get("runs_per_call"),
+            stop=stop,
+        )
+
+    def describe(self) -> dict[str, Any]:
+        """The study's settings of this loop (``meta`` of the summary).
+
+        Returns
+        -------
+        dict
+        """
+        return {"controller": self.controller, "reference": self.reference, "disturbance": self.disturbance}
 
     def build(self) -> ClosedLoop:
         """The closed loop (built once per process and spec).
@@ -325,13 +405,13 @@ class RobustnessResult:
     meta: dict[str, Any] = field(default_factory=dict)
     bounds: dict[str, tuple[float | None, float | None]] = field(default_factory=dict)
 
-    def summary(self, metrics: Sequence[str] = METRIC_NAMES) -> dict[str, Any]:
+    def summary(self, metrics: Sequence[str] | None = None) -> dict[str, Any]:
         """Statistics over the runs that did not diverge, and the diverged runs.
 
         Parameters
         ----------
-        metrics : sequence of str
-            Metrics to summarise.
+        metrics : sequence of str, optional
+            Metrics to summarise (default: every metric of the runs).
 
         Returns
         -------
@@ -345,7 +425,7 @@ class RobustnessResult:
         b = self.batch
         ok = ~b.diverged
         stats = {}
-        for name in metrics:
+        for name in tuple(b.metrics) if metrics is None else metrics:
             v = b.metric(name)[ok]
             v = v[np.isfinite(v)]
             stats[name] = (
@@ -391,7 +471,7 @@ class RobustnessResult:
 
 
 def robustness_study(
-    spec: LoopSpec,
+    spec: LoopRecipe,
     distributions: Mapping[str, Distribution] | Sequence[str],
     runs: int = 100,
     duration: float = 30.0,
@@ -409,8 +489,9 @@ def robustness_study(
 
     Parameters
     ----------
-    spec : LoopSpec
-        The closed loop.
+    spec : LoopRecipe
+        The closed loop: a :class:`LoopSpec` (the robot) or a
+        :class:`~.model_sweep.ModelLoopSpec` (a ``--model`` loop).
     distributions : mapping or sequence of str
         Name -> Distribution, or ``NAME=KIND(A,B)`` strings.
     runs : int
@@ -464,12 +545,12 @@ def robustness_study(
     wall = time.perf_counter() - start
     meta = dict(settings, executor=executor, workers=w if executor in ("thread", "process") else None)
     meta.update(wall_time_s=wall, runs_per_second=runs / wall if wall > 0 else None)
-    meta.update(controller=spec.controller, reference=spec.reference, disturbance=spec.disturbance)
+    meta.update(spec.describe())
     return RobustnessResult(batch, dists, sampling, seed, None, meta, parameter_bounds(loop, list(dists)))
 
 
 def worst_case_search(
-    spec: LoopSpec,
+    spec: LoopRecipe,
     distributions: Mapping[str, Distribution],
     metric: str = "position_error_max",
     evaluations: int = 200,
@@ -487,12 +568,13 @@ def worst_case_search(
 
     Parameters
     ----------
-    spec : LoopSpec
-        The closed loop.
+    spec : LoopRecipe
+        The closed loop (:func:`robustness_study`).
     distributions : mapping
         Name -> Distribution (their :meth:`Distribution.bounds` form the box).
     metric : str
-        A name of :data:`~dmeda_ctrl.models.batch.METRIC_NAMES`.
+        A name of the recipe's ``metric_names``
+        (:data:`~dmeda_ctrl.models.batch.METRIC_NAMES` for the robot).
     evaluations : int
         Simulation budget.
     duration, dt : float
@@ -510,10 +592,7 @@ def worst_case_search(
     -------
     WorstCase
     """
-    if metric not in METRIC_NAMES:
-        close = difflib.get_close_matches(metric, METRIC_NAMES, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ConfigError(f"unknown metric {metric!r}{hint} valid: {', '.join(METRIC_NAMES)}")
+    check_metric(spec, metric)
     _check_span(spec, duration)
     loop = spec.build()
     distributions = _check_names(loop, distributions)
@@ -522,10 +601,12 @@ def worst_case_search(
     box = np.array([distributions[n].bounds(float(loop.p0[i])) for n, i in zip(names, idx)])
     penalty = 1e12
 
+    settings = {"duration": duration, "dt": dt, "initial_offset": initial_offset, "threads": threads}
+
     def cost(X: np.ndarray) -> np.ndarray:
         p = np.tile(loop.p0, (X.shape[0], 1))
         p[:, idx] = X
-        b = simulate_batch(loop, p, duration, dt, initial_offset=initial_offset, threads=threads)
+        b = spec.run_batch(p, settings)
         v = np.where(b.diverged, penalty, b.metric(metric))
         return -np.nan_to_num(v, nan=penalty)
 
@@ -540,7 +621,7 @@ def worst_case_search(
     )
     best = np.tile(loop.p0, (1, 1))
     best[0, idx] = res.x_best
-    final = simulate_batch(loop, best, duration, dt, initial_offset=initial_offset, threads=1)
+    final = spec.run_batch(best, dict(settings, threads=1))
     diverged = bool(final.diverged[0])
     value = math.inf if diverged else float(final.metric(metric)[0])
     params = {n: float(v) for n, v in zip(names, res.x_best)}

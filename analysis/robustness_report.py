@@ -6,7 +6,8 @@
     summary.json      statistics (mean, p50, p95, max), diverged runs, worst case, timing
     histograms.png    distribution of the main metrics over the runs
     scatter.png       the ranking metric against each varied parameter
-    worst.png         trajectories and position errors of the worst runs (re-simulated)
+    worst.png         the worst runs re-simulated: trajectories and position errors (the robot),
+                      output against reference and the command (a ``--model`` loop)
     index.html        all of it on one self-contained page (images embedded)
 """
 
@@ -24,20 +25,14 @@ from matplotlib.figure import Figure
 
 from dmeda_ctrl.errors import DivergenceError
 from dmeda_ctrl.io import atomic_path, atomic_write_bytes, atomic_write_text, dumps_json
-from dmeda_ctrl.models.batch import METRIC_NAMES
 from dmeda_ctrl.models.simulate import simulate
 
-from .robustness import LoopSpec, RobustnessResult
+from .robustness import LoopRecipe, LoopSpec, RobustnessResult
 
 __all__ = ["write_study", "HISTOGRAM_METRICS"]
 
-#: Metrics drawn as histograms.
-HISTOGRAM_METRICS = (
-    "position_error_max",
-    "steady_position_error_max",
-    "disturbance_estimate_error_max",
-    "overshoot_percent",
-)
+#: Metrics drawn as histograms (the robot's; a recipe names its own ``histogram_metrics``).
+HISTOGRAM_METRICS = LoopSpec.histogram_metrics
 
 
 def _figure(width: float, height: float) -> Figure:
@@ -52,11 +47,11 @@ def _png(fig: Figure) -> bytes:
     return buf.getvalue()
 
 
-def _histograms(result: RobustnessResult) -> bytes:
+def _histograms(result: RobustnessResult, names: tuple[str, ...] = HISTOGRAM_METRICS) -> bytes:
     fig = _figure(9.0, 5.5)
     axes = fig.subplots(2, 2).ravel()
     ok = ~result.batch.diverged
-    for ax, name in zip(axes, HISTOGRAM_METRICS):
+    for ax, name in zip(axes, names):
         v = result.batch.metric(name)[ok]
         v = v[np.isfinite(v)]
         if v.size:
@@ -96,11 +91,13 @@ def _scatter(result: RobustnessResult, metric: str) -> bytes:
     return _png(fig)
 
 
-def _worst_runs(spec: LoopSpec, result: RobustnessResult, metric: str, count: int) -> list[tuple[int, Any]]:
+def _worst_runs(spec: LoopRecipe, result: RobustnessResult, metric: str, count: int) -> list[tuple[int, Any]]:
     """Re-simulate the *count* worst finite runs with full traces."""
     b = result.batch
     y = np.where(b.diverged | ~np.isfinite(b.metric(metric)), -np.inf, b.metric(metric))
     order = [int(i) for i in np.argsort(-y)[:count] if np.isfinite(y[i])]
+    if not isinstance(spec, LoopSpec):  # a --model loop re-simulates its own runs
+        return list(spec.worst_runs(b, order, result.meta["duration"], result.meta["dt"]))
     loop = spec.build()
     out = []
     for i in order:
@@ -117,6 +114,25 @@ def _worst_runs(spec: LoopSpec, result: RobustnessResult, metric: str, count: in
             continue
         out.append((i, res))
     return out
+
+
+def _loop_worst_figure(runs: list[tuple[int, Any]], metric: str) -> bytes:
+    """Output against reference and the command of the worst runs of a ``--model`` loop."""
+    fig = _figure(10.0, 4.0)
+    ax_y, ax_u = fig.subplots(1, 2)
+    for k, (i, res) in enumerate(runs):
+        if k == 0:
+            ax_y.plot(res.t, res.inputs[:, 0], "k--", lw=1, label=res.meta["reference"])
+        ax_y.plot(res.t, res.outputs[:, 0], lw=1, label=f"run {i}")
+        ax_u.plot(res.t, res.command, lw=1, label=f"run {i}")
+    first = runs[0][1].meta
+    ax_y.set_xlabel("t [s]")
+    ax_y.set_ylabel(first["output"])
+    ax_y.legend(fontsize=7)
+    ax_u.set_xlabel("t [s]")
+    ax_u.set_ylabel(f"{first['control_input']} (command)")
+    ax_u.set_title(f"worst runs by {metric}", fontsize=9)
+    return _png(fig)
 
 
 def _worst_figure(runs: list[tuple[int, Any]], metric: str) -> bytes:
@@ -140,15 +156,16 @@ def _worst_figure(runs: list[tuple[int, Any]], metric: str) -> bytes:
 
 def _write_csv(path: Path, result: RobustnessResult) -> None:
     b = result.batch
+    metric_names = tuple(b.metrics)
     varied = list(result.distributions)
     idx = [b.parameter_names.index(n) for n in varied]
     with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow(["run", *varied, *METRIC_NAMES, "diverged", "diverged_at_s", "reason", "seed"])
+        w.writerow(["run", *varied, *metric_names, "diverged", "diverged_at_s", "reason", "seed"])
         for i in range(len(b)):
             w.writerow(
                 [i, *(repr(float(b.parameters[i, j])) for j in idx)]
-                + [repr(float(b.metrics[m][i])) for m in METRIC_NAMES]
+                + [repr(float(b.metrics[m][i])) for m in metric_names]
                 + [
                     int(b.diverged[i]),
                     repr(float(b.diverged_at[i])),
@@ -171,9 +188,9 @@ def _render(context: dict[str, Any]) -> str:
 
 def write_study(
     folder: str | Path,
-    spec: LoopSpec,
+    spec: LoopRecipe,
     result: RobustnessResult,
-    metric: str = "position_error_max",
+    metric: str | None = None,
     worst: int = 3,
 ) -> list[str]:
     """Write the study's files into *folder* (which must exist).
@@ -182,12 +199,13 @@ def write_study(
     ----------
     folder : path-like
         Output folder.
-    spec : LoopSpec
-        The studied closed loop (to re-simulate the worst runs).
+    spec : LoopRecipe
+        The studied closed loop (to re-simulate the worst runs): the robot's
+        :class:`~.robustness.LoopSpec` or a :class:`~.model_sweep.ModelLoopSpec`.
     result : RobustnessResult
         The study.
-    metric : str
-        Ranking metric (scatter plot, worst runs).
+    metric : str, optional
+        Ranking metric (scatter plot, worst runs; default: the recipe's ``default_metric``).
     worst : int
         Worst runs re-simulated and drawn.
 
@@ -197,16 +215,18 @@ def write_study(
         The files written.
     """
     out = Path(folder)
+    metric = spec.default_metric if metric is None else metric
     summary = result.summary()
     _write_csv(out / "runs.csv", result)
     atomic_write_text(out / "summary.json", dumps_json(summary, indent=2) + "\n")
     images = {
-        "histograms.png": _histograms(result),
+        "histograms.png": _histograms(result, tuple(spec.histogram_metrics)),
         "scatter.png": _scatter(result, metric),
     }
     runs = _worst_runs(spec, result, metric, worst)
     if runs:
-        images["worst.png"] = _worst_figure(runs, metric)
+        draw = _worst_figure if isinstance(spec, LoopSpec) else _loop_worst_figure
+        images["worst.png"] = draw(runs, metric)
     for name, data in images.items():
         atomic_write_bytes(out / name, data)
     embedded = {

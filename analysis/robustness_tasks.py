@@ -27,8 +27,7 @@ import numpy as np
 
 from dmeda_ctrl.errors import AnalysisError, ConfigError
 from dmeda_ctrl.limits import check_limit
-from dmeda_ctrl.models.batch import BatchResult, simulate_batch
-from dmeda_ctrl.models.closed_loop import ClosedLoop
+from dmeda_ctrl.models.batch import BatchResult
 from dmeda_ctrl.options import require_int
 from dmeda_ctrl.workers import process_pool
 
@@ -45,18 +44,49 @@ __all__ = [
 
 
 class LoopRecipe(Protocol):
-    """What a task needs of its closed loop: a picklable recipe that builds it.
+    """What a study needs of its closed loop: a picklable recipe that builds it and runs it.
 
-    :class:`~dmeda_ctrl.analysis.robustness.LoopSpec` is the study's recipe.
+    :class:`~dmeda_ctrl.analysis.robustness.LoopSpec` is the robot's recipe,
+    :class:`~dmeda_ctrl.analysis.model_sweep.ModelLoopSpec` a ``--model`` loop's.  The
+    class attributes ``metric_names`` (the metrics of its runs), ``histogram_metrics`` and
+    ``default_metric`` name what a study reports.
     """
 
-    def build(self) -> ClosedLoop:
-        """The closed loop of this recipe.
+    metric_names: tuple[str, ...]
+    histogram_metrics: tuple[str, ...]
+    default_metric: str
+
+    def build(self) -> Any:
+        """The loop of this recipe: ``parameters`` (a Layout), ``p0``, ``parameter_names``.
 
         Returns
         -------
-        ClosedLoop
+        object
             Built once per process and recipe (a worker rebuilds it from the pickled recipe).
+        """
+        ...
+
+    def run_batch(
+        self,
+        params: np.ndarray,
+        settings: dict[str, Any],
+        seeds: list[int | None] | None = None,
+        stop: threading.Event | None = None,
+    ) -> BatchResult:
+        """The runs of the parameter sets *params* (rows of full parameter vectors).
+
+        Returns
+        -------
+        BatchResult
+        """
+        ...
+
+    def describe(self) -> dict[str, Any]:
+        """The loop's settings recorded in the study's ``meta``.
+
+        Returns
+        -------
+        dict
         """
         ...
 
@@ -80,6 +110,9 @@ def batch_task(
 ) -> BatchResult:
     """One task of a study (module level: it runs in worker processes and on dask workers).
 
+    The recipe's :meth:`LoopRecipe.run_batch` (the robot's mapped
+    :func:`~dmeda_ctrl.models.batch.simulate_batch`, a model loop's one run per set).
+
     Parameters
     ----------
     spec : LoopRecipe
@@ -97,19 +130,7 @@ def batch_task(
     -------
     BatchResult
     """
-    loop = spec.build()
-    noisy = loop.options.noise > 0
-    return simulate_batch(
-        loop,
-        params,
-        settings["duration"],
-        settings["dt"],
-        initial_offset=settings["initial_offset"],
-        seeds=[int(s) for s in seeds if s is not None] if noisy else None,
-        threads=settings["threads"],
-        runs_per_call=settings.get("runs_per_call"),
-        stop=stop,
-    )
+    return spec.run_batch(params, settings, seeds, stop)
 
 
 def map_tasks(

@@ -30,6 +30,7 @@ from . import config_from_args
 __all__ = [
     "add_model_arguments",
     "model_from_args",
+    "model_request",
     "controller_from_args",
     "is_robot_args",
     "RobotOption",
@@ -180,22 +181,41 @@ def model_from_args(args: argparse.Namespace) -> ModelLoop:
     ModelError
         Bad options, a bad model file or configuration (exit status 2).
     """
-    sets = _pairs(getattr(args, "set", None), "--set")
-    x0 = _pairs(getattr(args, "x0", None), "--x0")
-    u0 = _pairs(getattr(args, "u0", None), "--u0")
-    spec = controller_from_args(args)
-    trim = bool(getattr(args, "trim", False))
     if is_robot_args(args):
         return resolve_model(
-            "robot", controller=spec, parameters=sets, x0=x0, u0=u0, trim=trim, config=config_from_args(args)
+            "robot",
+            controller=controller_from_args(args),
+            parameters=_pairs(getattr(args, "set", None), "--set"),
+            x0=_pairs(getattr(args, "x0", None), "--x0"),
+            u0=_pairs(getattr(args, "u0", None), "--u0"),
+            trim=bool(getattr(args, "trim", False)),
+            config=config_from_args(args),
         )
+    return resolve_model(args.model, **model_request(args))
+
+
+def model_request(args: argparse.Namespace) -> dict[str, Any]:
+    """The keywords of :func:`~dmeda_ctrl.models.entry.resolve_model` for a model other than the robot.
+
+    The ``[controller]``, ``[parameters]``, ``[x0]``, ``[u0]`` tables of ``--config`` merged
+    with the options (the command line wins): what a recipe re-resolving the loop in a
+    worker process needs (:class:`~dmeda_ctrl.analysis.model_sweep.ModelLoopSpec`).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Returns
+    -------
+    dict
+        ``controller``, ``parameters``, ``x0``, ``u0``, ``trim``.
+    """
     path: Any = getattr(args, "config", None)
     cfg = load_model_config(path) if path else ModelConfig()
-    return resolve_model(
-        args.model,
-        controller=cfg.controller.merged(spec),
-        parameters={**cfg.parameters, **sets},
-        x0={**cfg.x0, **x0},
-        u0={**cfg.u0, **u0},
-        trim=trim,
-    )
+    return {
+        "controller": cfg.controller.merged(controller_from_args(args)),
+        "parameters": {**cfg.parameters, **_pairs(getattr(args, "set", None), "--set")},
+        "x0": {**cfg.x0, **_pairs(getattr(args, "x0", None), "--x0")},
+        "u0": {**cfg.u0, **_pairs(getattr(args, "u0", None), "--u0")},
+        "trim": bool(getattr(args, "trim", False)),
+    }

@@ -6,6 +6,14 @@ Examples::
     dmeda sweep disturbance_x=scale(0.8,1.2) inertia=uniform(0.6,1.0) --reference line \\
         --disturbance square --duration 60 --worst-case 100 --out sweep --force
     dmeda sweep mass=normal(20,2) --runs 2000 --executor dask --scheduler tcp://host:8786 --out big
+    dmeda sweep --model cartpole M=uniform(0.8,1.2) b_x=scale(0.5,2) --setpoint 0.5 \
+        --disturbance F:step:0.2 --duration 5 --runs 64 --worst-case 40 --out cartpole-sweep
+
+With ``--model`` other than ``robot`` (the default) the distributions are over the model
+loop's parameters by name (their bounds from its parameter layout), every run is the step of
+``dmeda track --model`` (``--setpoint``, ``--disturbance NAME:KIND:AMPLITUDE[:PERIOD]``) and
+the metrics are its (``iae``, ``overshoot_percent``, ``settling_time_s``, ...); the robot's own
+options (``--reference``, ``--controller``, ``--noise`` ...) are options of the robot model.
 """
 
 from __future__ import annotations
@@ -17,7 +25,23 @@ import sys
 from ..cli import emit
 from ..errors import ConfigError
 from ..io import check_output_directory, output_directory
-from . import config_from_args
+from .model_options import (
+    RobotOption,
+    add_model_arguments,
+    check_robot_options,
+    is_robot_args,
+    model_from_args,
+    model_request,
+)
+
+#: The robot's disturbances (``--disturbance``), and its default.
+_ROBOT_DISTURBANCES = ("none", "constant", "square")
+_ROBOT_DISTURBANCE = "constant"
+#: Simulated time per run without ``--duration``: the robot's, a ``--model`` loop's [s].
+_ROBOT_DURATION = 30.0
+_MODEL_DURATION = 10.0
+#: Metrics of a ``--model`` loop's text summary (besides ``--metric``).
+_MODEL_TEXT_METRICS = ("iae", "overshoot_percent", "settling_time_s")
 
 HELP = "robustness study: Monte Carlo over parameter distributions (and a worst-case search)"
 
@@ -28,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "distributions",
         nargs="+",
         metavar="NAME=DIST",
-        help="parameter distributions by closed-loop parameter name: normal(mean,std), "
+        help="parameter distributions by closed-loop parameter name (a --model loop's parameters): normal(mean,std), "
         "truncnormal(mean,std[,low,high]) (truncated to the parameter's physical bounds, or to "
         "[low,high] within them), uniform(low,high), scale(low,high) (factor on the nominal), "
         "loguniform(low,high); a distribution leaving the physical bounds (mass > 0, ...) is refused",
@@ -45,29 +69,69 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--sampling", default="lhs", choices=("lhs", "sobol", "random"), help="design (default lhs)"
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the design and the noise (default 0)")
+    robot: dict = {"action": RobotOption}
     parser.add_argument(
-        "--reference", default="circle", metavar="line|circle|PATH.json", help="reference (default circle)"
+        "--reference",
+        default="circle",
+        metavar="line|circle|PATH.json",
+        help="robot: reference (default circle)",
+        **robot,
     )
     parser.add_argument(
-        "--controller", default="dme-da", metavar="NAME", help="velocity controller (default dme-da)"
+        "--controller",
+        default="dme-da",
+        metavar="NAME",
+        help="robot: velocity controller (default dme-da)",
+        **robot,
     )
-    parser.add_argument("--disturbance", default="constant", choices=("none", "constant", "square"))
     parser.add_argument(
-        "--duration", type=float, default=30.0, metavar="T", help="simulated time per run [s]"
+        "--disturbance",
+        default=None,
+        metavar="none|constant|square|NAME:KIND:A[:T]",
+        help="robot: none, constant (default) or square; --model: NAME:step|square|sine:AMPLITUDE[:PERIOD] "
+        "on the input NAME of every run (default none)",
+    )
+    parser.add_argument(
+        "--setpoint",
+        type=float,
+        default=None,
+        metavar="VALUE",
+        help="--model: every run steps the loop's reference to VALUE at t = 0 (default: no step)",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="T",
+        help=f"simulated time per run [s] (default {_ROBOT_DURATION:g} for the robot, {_MODEL_DURATION:g} for a --model)",
     )
     parser.add_argument("--dt", type=float, default=1e-3, help="fixed RK4 step [s] (default 1e-3)")
-    parser.add_argument("--noise", type=float, default=0.0, metavar="FRACTION", help="measurement noise")
-    parser.add_argument("--delay", type=float, default=0.0, metavar="SECONDS", help="actuation delay [s]")
     parser.add_argument(
-        "--torque-limit", type=float, default=None, metavar="NM", help="torque saturation [N·m]"
+        "--noise", type=float, default=0.0, metavar="FRACTION", help="robot: measurement noise", **robot
     )
     parser.add_argument(
-        "--initial-offset", type=float, default=0.0, metavar="METRES", help="initial lateral offset"
+        "--delay", type=float, default=0.0, metavar="SECONDS", help="robot: actuation delay [s]", **robot
+    )
+    parser.add_argument(
+        "--torque-limit",
+        type=float,
+        default=None,
+        metavar="NM",
+        help="robot: torque saturation [N·m]",
+        **robot,
+    )
+    parser.add_argument(
+        "--initial-offset",
+        type=float,
+        default=0.0,
+        metavar="METRES",
+        help="robot: initial lateral offset",
+        **robot,
     )
     parser.add_argument(
         "--metric",
-        default="position_error_max",
-        help="ranking / worst-case metric (default position_error_max)",
+        default=None,
+        help="ranking / worst-case metric (default position_error_max for the robot, iae for a --model)",
     )
     parser.add_argument(
         "--worst-case",
@@ -97,9 +161,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--threads", type=int, default=1, help="threads of each task's mapped simulation (default 1)"
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    add_model_arguments(parser)
 
 
 def _check(args: argparse.Namespace) -> None:
+    check_robot_options(args)
+    robot = is_robot_args(args)
+    if args.duration is None:
+        args.duration = _ROBOT_DURATION if robot else _MODEL_DURATION
+    if robot:
+        if args.disturbance is None:
+            args.disturbance = _ROBOT_DISTURBANCE
+        if args.disturbance not in _ROBOT_DISTURBANCES:
+            raise ConfigError(
+                f"--disturbance {args.disturbance}: the robot's are {', '.join(_ROBOT_DISTURBANCES)} "
+                "(NAME:KIND:AMPLITUDE[:PERIOD] is for a --model loop)"
+            )
+        if args.setpoint is not None:
+            raise ConfigError("--setpoint is an option of a --model loop; the robot follows --reference")
+    elif args.setpoint is not None and not math.isfinite(args.setpoint):
+        raise ConfigError(f"--setpoint must be finite, got {args.setpoint!r}")
     for name in ("duration", "dt", "noise", "delay", "initial_offset"):
         value = getattr(args, name)
         if not math.isfinite(value):
@@ -119,17 +200,45 @@ def _check(args: argparse.Namespace) -> None:
 
 
 def _spec(args: argparse.Namespace):
+    if not is_robot_args(args):
+        return _model_spec(args)
     from ..analysis.robustness import LoopSpec
     from ..models.closed_loop import ClosedLoopOptions
 
     options = ClosedLoopOptions(torque_limit=args.torque_limit, delay=args.delay, noise=args.noise)
     return LoopSpec(
-        config_from_args(args),
+        model_from_args(args).config,  # --config with --set on the robot's parameters
         args.reference,
         args.controller,
         args.disturbance,
         options,
         reference_span=args.duration,  # a file reference: only the samples the runs need
+    )
+
+
+def _model_spec(args: argparse.Namespace):
+    """The recipe of a --model loop (a model file by its absolute path, for workers elsewhere)."""
+    import os
+
+    from ..analysis.model_sweep import ModelLoopSpec
+    from ..models.loop_run import InputDisturbance
+
+    if args.disturbance not in (None, "none"):
+        InputDisturbance.parse(args.disturbance)  # a malformed one: one line, before any work
+    model = str(args.model)
+    path, sep, func = model.rpartition(":")
+    if sep and path.endswith(".py") and os.path.isfile(path):
+        model = f"{os.path.abspath(path)}:{func}"
+    req = model_request(args)
+    return ModelLoopSpec(
+        model,
+        req["controller"],
+        tuple(req["parameters"].items()),
+        tuple(req["x0"].items()),
+        tuple(req["u0"].items()),
+        req["trim"],
+        args.setpoint,
+        args.disturbance,
     )
 
 
@@ -143,7 +252,8 @@ def _text(payload: dict) -> str:
             f"{name}: {s['distributions'][name]}, truncated to [{cut['low']:g}, {cut['high']:g}] "
             f"(keeps {100 * cut['kept_probability']:.3g} % of the normal)"
         )
-    for name in ("position_error_max", "steady_position_error_max", payload["metric"]):
+    main = ("position_error_max", "steady_position_error_max") if payload["robot"] else _MODEL_TEXT_METRICS
+    for name in (*main, payload["metric"]):
         st = s["metrics"].get(name)
         if st and st["n"]:
             lines.append(
@@ -163,11 +273,10 @@ def run(args: argparse.Namespace) -> int:
     _check(args)
     import dataclasses
 
-    from ..analysis.robustness import parse_distributions, robustness_study, worst_case_search
+    from ..analysis.robustness import check_metric, parse_distributions, robustness_study, worst_case_search
     from ..analysis.robustness_report import write_study
     from ..analysis.robustness_tasks import TASK_RUNS, check_executor
     from ..limits import check_limit
-    from ..models.batch import METRIC_NAMES
     from ..models.simulate import check_run
 
     check_executor(args.executor, args.workers, TASK_RUNS, args.runs)  # before any worker starts
@@ -177,12 +286,11 @@ def run(args: argparse.Namespace) -> int:
     check_run(args.duration, args.dt, "rk4", args.delay)
     loop = spec.build()
     dists = parse_distributions(args.distributions, loop)
-    if args.metric not in METRIC_NAMES:
-        import difflib
-
-        close = difflib.get_close_matches(args.metric, METRIC_NAMES, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ConfigError(f"unknown --metric {args.metric!r}{hint}")
+    if args.metric is None:
+        args.metric = spec.default_metric
+    check_metric(spec, args.metric)
+    if not is_robot_args(args):  # the first run's checks (its times, its disturbance input)
+        spec.run_batch(loop.p0[None, :], {"duration": args.duration, "dt": args.dt})
     with output_directory(args.out, "dmeda sweep", args.force) as tmp:
         result = robustness_study(
             spec, dists, args.runs, args.duration, args.dt, args.sampling, args.seed,
@@ -196,7 +304,7 @@ def run(args: argparse.Namespace) -> int:
             result = dataclasses.replace(result, worst_case=worst)
         files = write_study(tmp, spec, result, args.metric)
     payload = {"out": str(args.out), "files": files, "metric": args.metric, "summary": result.summary()}
-    emit(args, payload, lambda: _text(payload))
+    emit(args, payload, lambda: _text(dict(payload, robot=is_robot_args(args))))
     if result.batch.diverged.any():
         sys.stderr.write(
             f"dmeda sweep: {int(result.batch.diverged.sum())} run(s) diverged (listed in summary.json)\n"

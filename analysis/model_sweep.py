@@ -1,0 +1,202 @@
+"""The robustness study of a ``--model`` loop: its picklable recipe (:class:`ModelLoopSpec`).
+
+A study (:func:`~.robustness.robustness_study`, :func:`~.robustness.worst_case_search`) takes
+any :class:`~.robustness_tasks.LoopRecipe`.  :class:`ModelLoopSpec` is the recipe of a loop
+resolved by :func:`~dmeda_ctrl.models.entry.resolve_model`: the model reference (a built-in
+name or ``FILE.py:FUNC``, re-resolved in every worker process), the ADRC settings, the
+``--set`` values and the operating point, plus what every run does (the set-point step and
+the input disturbance of ``dmeda track --model``).  Its :meth:`~ModelLoopSpec.build` gives a
+:class:`SweepLoop` (the parameter layout and nominal vector a study samples around); its runs
+are :func:`~dmeda_ctrl.models.loop_batch.simulate_loop_batch` (one fixed-step run each),
+so a study's numbers do not depend on the executor nor on the split into tasks.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dmeda_ctrl.errors import DivergenceError
+from dmeda_ctrl.models.batch import BatchResult
+from dmeda_ctrl.models.entry import ModelLoop, resolve_model
+from dmeda_ctrl.models.loop_batch import LOOP_METRIC_NAMES, simulate_loop_batch
+from dmeda_ctrl.models.loop_run import InputDisturbance, simulate_loop
+from dmeda_ctrl.models.user_model import ControllerSpec
+
+__all__ = ["ModelLoopSpec", "SweepLoop"]
+
+Pairs = tuple[tuple[str, float], ...]
+
+
+@dataclass(frozen=True, eq=False)
+class SweepLoop:
+    """What a study needs of a resolved loop.
+
+    Attributes
+    ----------
+    ml : ModelLoop
+        The resolved loop.
+    parameters : Layout
+        The loop's parameter layout (names, bounds, units).
+    p0 : ndarray
+        Its nominal parameter vector (``--set`` applied).
+    """
+
+    ml: ModelLoop
+    parameters: Any
+    p0: np.ndarray
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """The parameter names, in vector order."""
+        return tuple(self.parameters.names)
+
+
+_LOOPS: dict[ModelLoopSpec, SweepLoop] = {}
+_LOOPS_LOCK = threading.Lock()
+
+
+@dataclass(frozen=True)
+class ModelLoopSpec:
+    """A picklable recipe of a ``--model`` loop and its runs.
+
+    Parameters
+    ----------
+    model : str
+        A built-in name or ``FILE.py:FUNC`` (an absolute path, so that a worker elsewhere finds it).
+    controller : ControllerSpec, optional
+        ADRC settings (merged ``--config`` table and options).
+    parameters, x0, u0 : tuple of (name, value)
+        ``--set`` values and the operating point.
+    trim : bool
+        Solve the control input holding *x0*.
+    setpoint : float, optional
+        The reference from t = 0 of every run.
+    disturbance : str, optional
+        ``NAME:step|square|sine:AMPLITUDE[:PERIOD]`` on an input of every run.
+    """
+
+    model: str
+    controller: ControllerSpec | None = None
+    parameters: Pairs = ()
+    x0: Pairs = ()
+    u0: Pairs = ()
+    trim: bool = False
+    setpoint: float | None = None
+    disturbance: str | None = None
+
+    #: Metrics of the runs, and those drawn as histograms.
+    metric_names = LOOP_METRIC_NAMES
+    histogram_metrics = ("iae", "overshoot_percent", "control_effort", "estimation_error_max")
+    default_metric = "iae"
+
+    def input_disturbance(self) -> InputDisturbance | None:
+        """The parsed :attr:`disturbance` (None: none)."""
+        if self.disturbance in (None, "none"):
+            return None
+        return InputDisturbance.parse(str(self.disturbance))
+
+    def build(self) -> SweepLoop:
+        """The resolved loop (once per process and recipe).
+
+        Returns
+        -------
+        SweepLoop
+        """
+        with _LOOPS_LOCK:
+            loop = _LOOPS.get(self)
+        if loop is None:
+            ml = resolve_model(
+                self.model,
+                controller=self.controller,
+                parameters=dict(self.parameters),
+                x0=dict(self.x0),
+                u0=dict(self.u0),
+                trim=self.trim,
+            )
+            loop = SweepLoop(ml, ml.loop.parameters, np.asarray(ml.p0, dtype=float))
+            with _LOOPS_LOCK:
+                _LOOPS[self] = loop
+        return loop
+
+    def run_batch(
+        self,
+        params: np.ndarray,
+        settings: dict[str, Any],
+        seeds: list[int | None] | None = None,
+        stop: threading.Event | None = None,
+    ) -> BatchResult:
+        """The runs of *params* (:func:`~dmeda_ctrl.models.loop_batch.simulate_loop_batch`).
+
+        Parameters
+        ----------
+        params : ndarray (k, n_p)
+            Parameter sets.
+        settings : dict
+            ``duration`` and ``dt`` [s] (the others are the robot's and unused).
+        seeds : list, optional
+            Unused (a model loop's runs have no noise).
+        stop : threading.Event, optional
+            Ends the batch between two runs.
+
+        Returns
+        -------
+        BatchResult
+        """
+        return simulate_loop_batch(
+            self.build().ml,
+            params,
+            settings["duration"],
+            settings["dt"],
+            setpoint=self.setpoint,
+            disturbance=self.input_disturbance(),
+            stop=stop,
+        )
+
+    def describe(self) -> dict[str, Any]:
+        """The study's settings of this loop (``meta`` of the summary).
+
+        Returns
+        -------
+        dict
+        """
+        return {"model": self.build().ml.name, "setpoint": self.setpoint, "disturbance": self.disturbance}
+
+    def worst_runs(
+        self, batch: BatchResult, order: list[int], duration: float, dt: float
+    ) -> list[tuple[int, Any]]:
+        """Re-simulate the runs *order* with their traces (those that diverge are left out).
+
+        Parameters
+        ----------
+        batch : BatchResult
+            The study's runs.
+        order : list of int
+            Run indices.
+        duration, dt : float
+            The study's times [s].
+
+        Returns
+        -------
+        list of (int, LoopSimulation)
+        """
+        import dataclasses
+
+        ml = self.build().ml
+        out = []
+        for i in order:
+            try:
+                res = simulate_loop(
+                    dataclasses.replace(ml, p0=batch.parameters[i].copy()),
+                    duration,
+                    dt,
+                    setpoint=self.setpoint,
+                    disturbance=self.input_disturbance(),
+                )
+            except DivergenceError:
+                continue
+            out.append((i, res))
+        return out
