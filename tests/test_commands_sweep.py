@@ -151,3 +151,97 @@ def test_a_dask_sweep_stops_on_a_signal_and_cancels_its_tasks(tmp_path):
         while any(client.processing().values()) and time.monotonic() < deadline:
             time.sleep(0.05)
         assert not any(client.processing().values()), "the cluster still runs the sweep's tasks"
+
+
+# --------------------------------------------------------------------------- sweep --model
+PLANTS = os.path.join(os.path.dirname(__file__), "fixtures", "models", "plants.py")
+_CARTPOLE = ["sweep", "--model", "cartpole", "M=uniform(0.8,1.2)", "b_x=scale(0.5,2)", "--dt", "0.01"]
+
+
+def test_sweep_of_a_model_writes_its_folder(cli, tmp_path):
+    out = tmp_path / "cp"
+    args = [
+        *_CARTPOLE,
+        "--setpoint",
+        "0.5",
+        "--disturbance",
+        "F:step:0.2",
+        "--runs",
+        "4",
+        "--duration",
+        "1.5",
+    ]
+    proc = cli(*args, "--worst-case", "4", "--out", str(out), "--json")
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    s = data["summary"]
+    assert data["metric"] == "iae" and s["runs"] == 4 and s["diverged"] == 0
+    assert s["worst_case"]["metric"] == "iae" and set(s["worst_case"]["parameters"]) == {"M", "b_x"}
+    assert s["meta"]["model"] == "cartpole" and s["meta"]["disturbance"] == "F:step:0.2"
+    for name in ("runs.csv", "summary.json", "histograms.png", "scatter.png", "worst.png", "index.html"):
+        assert (out / name).is_file(), name
+    assert json.loads((out / "summary.json").read_text())["metrics"] == s["metrics"]
+    text = cli(*args, "--out", str(out), "--force", "--metric", "control_effort")
+    assert text.returncode == 0 and "4 runs, 0 diverged" in text.stdout and "control_effort" in text.stdout
+
+
+def test_sweep_of_a_model_file_in_processes_equals_serial(cli, tmp_path):
+    """A FILE.py:FUNC loop re-resolved in each worker process: the same runs.csv as serial."""
+    args = [
+        "sweep",
+        "--model",
+        f"{PLANTS}:msd",
+        "--output",
+        "pos",
+        "--b0",
+        "1",
+        "--controller-bandwidth",
+        "2",
+    ]
+    args += ["k=uniform(1,3)", "--set", "c=0.5", "--setpoint", "0.5", "--runs", "4", "--duration", "1"]
+    args += ["--dt", "0.01"]
+    serial = cli(*args, "--out", str(tmp_path / "s"))
+    pooled = cli(*args, "--out", str(tmp_path / "p"), "--executor", "process", "--workers", "2")
+    assert serial.returncode == 0 and pooled.returncode == 0, (serial.stderr, pooled.stderr)
+    assert (tmp_path / "s" / "runs.csv").read_bytes() == (tmp_path / "p" / "runs.csv").read_bytes()
+
+
+def test_sweep_of_a_model_bad_input_exits_2_with_one_line(cli, tmp_path):
+    cases = [
+        (["b_xx=uniform(1,2)"], "unknown parameter 'b_xx'; did you mean 'b_x'"),
+        (["M=uniform(-1,1)"], "outside the physical range of M"),
+        (["M=uniform(0.8,1.2)", "--reference", "line"], "--reference is an option of the robot model"),
+        (["M=uniform(0.8,1.2)", "--noise", "0.1"], "--noise is an option of the robot model"),
+        (["M=uniform(0.8,1.2)", "--disturbance", "G:step:1"], "the loop has no input 'G'"),
+        (["M=uniform(0.8,1.2)", "--disturbance", "F:pulse:1"], "unknown kind 'pulse'"),
+        (["M=uniform(0.8,1.2)", "--metric", "iea"], "did you mean 'iae'"),
+        (["M=uniform(0.8,1.2)", "--set", "MM=2"], "MM"),
+    ]
+    for extra, message in cases:
+        proc = cli("sweep", "--model", "cartpole", *extra, "--duration", "1", "--out", str(tmp_path / "x"))
+        err = proc.stderr.strip().splitlines()
+        assert proc.returncode == 2 and len(err) == 1 and message in err[0], (extra, proc.stderr)
+        assert not (tmp_path / "x").exists()
+    robot = cli("sweep", "mass=normal(20,2)", "--disturbance", "F:step:1", "--out", str(tmp_path / "x"))
+    assert robot.returncode == 2 and "the robot's are none, constant, square" in robot.stderr
+    assert not (tmp_path / "x").exists()
+
+
+def test_sweep_model_robot_is_the_robot_sweep(cli, tmp_path):
+    """``--model robot`` is the default path: summary.json bitwise the same but for the wall
+    time (and runs per second) of the study, runs.csv bitwise the same."""
+    args = ["sweep", "mass=normal(20,2)", "--runs", "2", "--duration", "1"]
+    a = cli(*args, "--out", str(tmp_path / "a"))
+    b = cli(*args, "--model", "robot", "--out", str(tmp_path / "b"))
+    assert a.returncode == 0 and b.returncode == 0, (a.stderr, b.stderr)
+
+    def untimed(folder):
+        text = (tmp_path / folder / "summary.json").read_text()
+        return [
+            line
+            for line in text.splitlines()
+            if '"wall_time_s"' not in line and '"runs_per_second"' not in line
+        ]
+
+    assert untimed("a") == untimed("b") and len(untimed("a")) > 20
+    assert (tmp_path / "a" / "runs.csv").read_bytes() == (tmp_path / "b" / "runs.csv").read_bytes()
