@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -89,9 +89,14 @@ class ModelLoopSpec:
     disturbance: str | None = None
 
     #: Metrics of the runs, and those drawn as histograms.
-    metric_names = LOOP_METRIC_NAMES
-    histogram_metrics = ("iae", "overshoot_percent", "control_effort", "estimation_error_max")
-    default_metric = "iae"
+    metric_names: ClassVar[tuple[str, ...]] = LOOP_METRIC_NAMES
+    histogram_metrics: ClassVar[tuple[str, ...]] = (
+        "iae",
+        "overshoot_percent",
+        "control_effort",
+        "estimation_error_max",
+    )
+    default_metric: ClassVar[str] = "iae"
 
     def input_disturbance(self) -> InputDisturbance | None:
         """The parsed :attr:`disturbance` (None: none)."""

@@ -36,7 +36,7 @@ import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy.stats import qmc
@@ -202,14 +202,14 @@ class LoopSpec:
     reference_span: float | None = None
 
     #: Metrics of the runs, and those drawn as histograms.
-    metric_names = METRIC_NAMES
-    histogram_metrics = (
+    metric_names: ClassVar[tuple[str, ...]] = METRIC_NAMES
+    histogram_metrics: ClassVar[tuple[str, ...]] = (
         "position_error_max",
         "steady_position_error_max",
         "disturbance_estimate_error_max",
         "overshoot_percent",
     )
-    default_metric = "position_error_max"
+    default_metric: ClassVar[str] = "position_error_max"
 
     def run_batch(
         self,

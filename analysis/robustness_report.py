@@ -27,6 +27,7 @@ from dmeda_ctrl.errors import DivergenceError
 from dmeda_ctrl.io import atomic_path, atomic_write_bytes, atomic_write_text, dumps_json
 from dmeda_ctrl.models.simulate import simulate
 
+from .model_sweep import ModelLoopSpec
 from .robustness import LoopRecipe, LoopSpec, RobustnessResult
 
 __all__ = ["write_study", "HISTOGRAM_METRICS"]
@@ -96,8 +97,10 @@ def _worst_runs(spec: LoopRecipe, result: RobustnessResult, metric: str, count: 
     b = result.batch
     y = np.where(b.diverged | ~np.isfinite(b.metric(metric)), -np.inf, b.metric(metric))
     order = [int(i) for i in np.argsort(-y)[:count] if np.isfinite(y[i])]
-    if not isinstance(spec, LoopSpec):  # a --model loop re-simulates its own runs
-        return list(spec.worst_runs(b, order, result.meta["duration"], result.meta["dt"]))
+    if isinstance(spec, ModelLoopSpec):  # a --model loop re-simulates its own runs
+        return spec.worst_runs(b, order, result.meta["duration"], result.meta["dt"])
+    if not isinstance(spec, LoopSpec):  # another recipe: no traces to draw
+        return []
     loop = spec.build()
     out = []
     for i in order:

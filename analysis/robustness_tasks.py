@@ -52,9 +52,20 @@ class LoopRecipe(Protocol):
     ``default_metric`` name what a study reports.
     """
 
-    metric_names: tuple[str, ...]
-    histogram_metrics: tuple[str, ...]
-    default_metric: str
+    @property
+    def metric_names(self) -> tuple[str, ...]:
+        """The metrics of the runs (the keys of :attr:`BatchResult.metrics`)."""
+        ...
+
+    @property
+    def histogram_metrics(self) -> tuple[str, ...]:
+        """The metrics drawn as histograms."""
+        ...
+
+    @property
+    def default_metric(self) -> str:
+        """The ranking / worst-case metric without ``--metric``."""
+        ...
 
     def build(self) -> Any:
         """The loop of this recipe: ``parameters`` (a Layout), ``p0``, ``parameter_names``.

@@ -25,6 +25,7 @@ import sys
 from ..cli import emit
 from ..errors import ConfigError
 from ..io import check_output_directory, output_directory
+from . import config_from_args
 from .model_options import (
     RobotOption,
     add_model_arguments,
@@ -207,7 +208,7 @@ def _spec(args: argparse.Namespace):
 
     options = ClosedLoopOptions(torque_limit=args.torque_limit, delay=args.delay, noise=args.noise)
     return LoopSpec(
-        model_from_args(args).config,  # --config with --set on the robot's parameters
+        model_from_args(args).config or config_from_args(args),  # --config, --set on the robot's parameters
         args.reference,
         args.controller,
         args.disturbance,
