@@ -99,7 +99,13 @@ class ModelLoopSpec:
     default_metric: ClassVar[str] = "iae"
 
     def input_disturbance(self) -> InputDisturbance | None:
-        """The parsed :attr:`disturbance` (None: none)."""
+        """The parsed :attr:`disturbance`.
+
+        Returns
+        -------
+        InputDisturbance or None
+            None without a disturbance.
+        """
         if self.disturbance in (None, "none"):
             return None
         return InputDisturbance.parse(str(self.disturbance))

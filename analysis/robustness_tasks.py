@@ -84,7 +84,18 @@ class LoopRecipe(Protocol):
         seeds: list[int | None] | None = None,
         stop: threading.Event | None = None,
     ) -> BatchResult:
-        """The runs of the parameter sets *params* (rows of full parameter vectors).
+        """The runs of the parameter sets *params*.
+
+        Parameters
+        ----------
+        params : ndarray (k, n_p)
+            Rows of full parameter vectors (by the loop's ``parameters`` layout).
+        settings : dict
+            ``duration``, ``dt`` and the recipe's own settings (:func:`batch_task`).
+        seeds : list, optional
+            Noise seeds per run (a recipe without noise ignores them).
+        stop : threading.Event, optional
+            Set to end the runs early.
 
         Returns
         -------

@@ -583,6 +583,11 @@ SWEEPS = [
     C("sweep", "sweep mass=truncnormal(20,2,-5,30) --out o", 2, "the truncation leaves the physical range"),
     C("sweep", "sweep mass=truncnormal(20,2,5) --out o", 2, "truncnormal takes 2 or 4 arguments"),
     C("sweep", "sweep mass=uniform(10,30,40) --out o", 2, "uniform takes 2 arguments"),
+    # a --model loop: its own parameter names and bounds, the robot's options refused
+    C("sweep", "sweep --model cartpole mass=normal(20,2) --out o", 2, "unknown parameter 'mass'"),
+    C("sweep", "sweep --model cartpole b_x=uniform(-1,1) --out o", 2, "outside the physical range of b_x"),
+    C("sweep", "sweep --model cartpole M=uniform(1,2) --torque-limit 5 --out o", 2, "an option of the robot"),
+    C("sweep", "sweep --model cartpole M=uniform(1,2) --setpoint inf --out o", 2, "--setpoint must be finite"),
 ]
 
 # every numeric option of every command, with values it must refuse (message names the option)
