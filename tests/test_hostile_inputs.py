@@ -587,7 +587,12 @@ SWEEPS = [
     C("sweep", "sweep --model cartpole mass=normal(20,2) --out o", 2, "unknown parameter 'mass'"),
     C("sweep", "sweep --model cartpole b_x=uniform(-1,1) --out o", 2, "outside the physical range of b_x"),
     C("sweep", "sweep --model cartpole M=uniform(1,2) --torque-limit 5 --out o", 2, "an option of the robot"),
-    C("sweep", "sweep --model cartpole M=uniform(1,2) --setpoint inf --out o", 2, "--setpoint must be finite"),
+    C(
+        "sweep",
+        "sweep --model cartpole M=uniform(1,2) --setpoint inf --out o",
+        2,
+        "--setpoint must be finite",
+    ),
 ]
 
 # every numeric option of every command, with values it must refuse (message names the option)
