@@ -206,12 +206,56 @@ def test_sweep_of_a_model_file_in_processes_equals_serial(cli, tmp_path):
     assert (tmp_path / "s" / "runs.csv").read_bytes() == (tmp_path / "p" / "runs.csv").read_bytes()
 
 
+def test_diverged_model_runs_are_results_listed_with_their_parameters(cli, tmp_path):
+    """m around 1e-4 puts the damping pole c/m beyond RK4's region at dt = 0.01 s: every run
+    diverges, exit 0 with one stderr line, summary.json lists each run's m and reason."""
+    args = [
+        "sweep",
+        "--model",
+        f"{PLANTS}:msd",
+        "--output",
+        "pos",
+        "--b0",
+        "1",
+        "--controller-bandwidth",
+        "2",
+    ]
+    proc = cli(
+        *args,
+        "m=uniform(1e-4,2e-4)",
+        "--runs",
+        "2",
+        "--duration",
+        "1",
+        "--dt",
+        "0.01",
+        "--out",
+        str(tmp_path / "d"),
+    )
+    assert (
+        proc.returncode == 0
+        and proc.stderr.strip() == "dmeda sweep: 2 run(s) diverged (listed in summary.json)"
+    )
+    s = json.loads((tmp_path / "d" / "summary.json").read_text())
+    assert s["diverged_share"] == 1.0 and s["metrics"]["iae"] == {
+        "mean": None,
+        "p50": None,
+        "p95": None,
+        "max": None,
+        "n": 0,
+    }
+    runs = s["diverged_runs"]
+    assert [r["run"] for r in runs] == [0, 1] and all(1e-4 <= r["parameters"]["m"] <= 2e-4 for r in runs)
+    assert all("RK4 is unstable" in r["reason"] for r in runs)
+
+
 def test_sweep_of_a_model_bad_input_exits_2_with_one_line(cli, tmp_path):
     cases = [
         (["b_xx=uniform(1,2)"], "unknown parameter 'b_xx'; did you mean 'b_x'"),
         (["M=uniform(-1,1)"], "outside the physical range of M"),
         (["M=uniform(0.8,1.2)", "--reference", "line"], "--reference is an option of the robot model"),
         (["M=uniform(0.8,1.2)", "--noise", "0.1"], "--noise is an option of the robot model"),
+        (["M=uniform(0.8,1.2)", "--threads", "2"], "--threads is an option of the robot model"),
         (["M=uniform(0.8,1.2)", "--disturbance", "G:step:1"], "the loop has no input 'G'"),
         (["M=uniform(0.8,1.2)", "--disturbance", "F:pulse:1"], "unknown kind 'pulse'"),
         (["M=uniform(0.8,1.2)", "--metric", "iea"], "did you mean 'iae'"),

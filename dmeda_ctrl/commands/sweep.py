@@ -159,7 +159,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--scheduler", default=None, metavar="ADDRESS", help="dask.distributed scheduler (--executor dask)"
     )
     parser.add_argument(
-        "--threads", type=int, default=1, help="threads of each task's mapped simulation (default 1)"
+        "--threads",
+        type=int,
+        default=1,
+        help="robot: threads of each task's mapped simulation (default 1)",
+        **robot,
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     add_model_arguments(parser)
