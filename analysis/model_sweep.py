@@ -7,7 +7,7 @@ name or ``FILE.py:FUNC``, re-resolved in every worker process), the ADRC setting
 ``--set`` values and the operating point, plus what every run does (the set-point step and
 the input disturbance of ``dmeda track --model``).  Its :meth:`~ModelLoopSpec.build` gives a
 :class:`SweepLoop` (the parameter layout and nominal vector a study samples around); its runs
-are :func:`~dmeda_ctrl.models.loop_batch.simulate_loop_batch` (one fixed-step run each),
+are :func:`~dmeda_ctrl.models.loop_batch.simulate_loop_batch` (RK4 mapped over the sets),
 so a study's numbers do not depend on the executor nor on the split into tasks.
 """
 

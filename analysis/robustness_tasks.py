@@ -133,7 +133,8 @@ def batch_task(
     """One task of a study (module level: it runs in worker processes and on dask workers).
 
     The recipe's :meth:`LoopRecipe.run_batch` (the robot's mapped
-    :func:`~dmeda_ctrl.models.batch.simulate_batch`, a model loop's one run per set).
+    :func:`~dmeda_ctrl.models.batch.simulate_batch`, a model loop's
+    :func:`~dmeda_ctrl.models.loop_batch.simulate_loop_batch`).
 
     Parameters
     ----------

@@ -1,31 +1,38 @@
-"""Many runs of one ``--model`` loop with different parameters (one :func:`simulate_loop` each).
+"""Many runs of one ``--model`` loop with different parameters, mapped by CasADi.
 
 :func:`simulate_loop_batch` is the batch of a resolved loop (:class:`~.entry.ModelLoop`, not
-the robot): each row of an ``N × n_p`` parameter array replaces the loop's parameter vector
-and runs :func:`~.loop_run.simulate_loop` from the same operating point (the controller keeps
-its nominal design; only the simulated loop's parameters change), with the same set-point
-step and input disturbance for every run.  A run whose checks fail
+the robot): each row of an ``N × n_p`` parameter array is the parameter vector of one run of
+:func:`~.loop_run.simulate_loop` from the same operating point (the controller keeps its
+nominal design; only the simulated loop's parameters change), with the same set-point step
+and input disturbance for every run.  The run is built once
+(:func:`~.loop_run.prepare_loop_run`) and its RK4 ``mapaccum`` mapped over groups of
+:data:`RUNS_PER_CALL` runs (``Function.map``, serial); every run is then checked and its
+metrics computed exactly as :func:`~.loop_run.simulate_loop` does.  A run whose checks fail
 (:class:`~dmeda_ctrl.errors.DivergenceError`) is marked ``diverged`` with its reason and time,
-its metrics NaN, and the others go on.  The runs are serial within a batch (no CasADi map
-over runs); a study spreads batches over its executor.  Each run's numbers depend only on its
-own parameters, so the result does not depend on how the runs are split.
+its metrics NaN, and the others go on.  Each run's numbers depend only on its own parameters
+(the mapped function evaluates each column alone), so the result does not depend on how the
+runs are split into groups or tasks.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import threading
 from typing import Any
 
 import numpy as np
 
 from dmeda_ctrl.errors import DivergenceError, ModelError, RunStopped
+from dmeda_ctrl.limits import limit_value
 
 from .batch import BatchResult
 from .loop_metrics import StepMetrics
-from .loop_run import InputDisturbance, simulate_loop
+from .loop_run import InputDisturbance, prepare_loop_run
 
-__all__ = ["LOOP_METRIC_NAMES", "simulate_loop_batch"]
+__all__ = ["LOOP_METRIC_NAMES", "RUNS_PER_CALL", "simulate_loop_batch"]
+
+#: Runs integrated by one mapped call at most (bounds the memory: this many runs' samples at
+#: once, fewer when their samples would exceed the ``samples`` limit together).
+RUNS_PER_CALL = 8
 
 #: Scalar metrics kept per run of a ``--model`` loop (:class:`~.loop_metrics.StepMetrics`
 #: without the step size, which every run shares).
@@ -57,7 +64,8 @@ def simulate_loop_batch(
     disturbance : InputDisturbance, optional
         The input disturbance of every run.
     stop : threading.Event, optional
-        Set to end the batch between two runs (raises :class:`~dmeda_ctrl.errors.RunStopped`).
+        Set to end the batch between two groups of runs (raises
+        :class:`~dmeda_ctrl.errors.RunStopped`).
 
     Returns
     -------
@@ -81,24 +89,28 @@ def simulate_loop_batch(
     diverged = np.zeros(n, dtype=bool)
     at = np.full(n, np.nan)
     reasons: list[str | None] = [None] * n
-    for i in range(n):
+    prep = prepare_loop_run(ml, duration, dt, setpoint=setpoint, disturbance=disturbance)
+    steps = prep.times.size - 1
+    per_run = (steps + 1) * (ml.loop.states.size + 1)  # a run alone is within the limit
+    size = max(1, min(RUNS_PER_CALL, limit_value("samples") // per_run))
+    for a in range(0, n, size):
         if stop is not None and stop.is_set():
             raise RunStopped("the batch was stopped")
-        try:
-            run = simulate_loop(
-                dataclasses.replace(ml, p0=p[i].copy()),
-                duration,
-                dt,
-                setpoint=setpoint,
-                disturbance=disturbance,
-            )
-        except DivergenceError as exc:
-            diverged[i], reasons[i] = True, str(exc)
-            at[i] = np.nan if exc.t is None else float(exc.t)
-            continue
-        values = run.metrics.to_dict()
-        for k in LOOP_METRIC_NAMES:
-            metrics[k][i] = np.nan if values[k] is None else float(values[k])
+        rows = p[a : a + size]
+        k = rows.shape[0]
+        p_steps = np.repeat(rows.T, steps, axis=1)  # the run's p is per step: one block of steps per run
+        traj = np.asarray(prep.run.map(k)(prep.x0, prep.times[None, :-1], p_steps, prep.u), dtype=float)
+        for j in range(k):
+            i = a + j
+            try:
+                run = prep.finish(traj[:, j * steps : (j + 1) * steps], rows[j])
+            except DivergenceError as exc:
+                diverged[i], reasons[i] = True, str(exc)
+                at[i] = np.nan if exc.t is None else float(exc.t)
+                continue
+            values = run.metrics.to_dict()
+            for name in LOOP_METRIC_NAMES:
+                metrics[name][i] = np.nan if values[name] is None else float(values[name])
     meta = {"duration": float(duration), "dt": float(dt), "runs": n, "setpoint": setpoint}
     meta["disturbance"] = None if disturbance is None else disturbance.describe()
     return BatchResult(p, names, metrics, diverged, tuple(reasons), at, (None,) * n, meta=meta)

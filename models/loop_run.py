@@ -52,6 +52,8 @@ __all__ = [
     "DISTURBANCE_KINDS",
     "InputDisturbance",
     "LoopSimulation",
+    "PreparedRun",
+    "prepare_loop_run",
     "simulate_loop",
     "unique_names",
 ]
@@ -439,43 +441,148 @@ def simulate_loop(
     DivergenceError
         A non-finite or unbounded state, or a failed fixed-step check.
     """
+    prep = prepare_loop_run(ml, duration, dt, setpoint=setpoint, disturbance=disturbance, options=options)
+    p = np.asarray(ml.p0, dtype=float)
+    traj = np.asarray(prep.run(prep.x0, prep.times[None, :-1], p, prep.u), dtype=float)
+    return prep.finish(traj, p)
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedRun:
+    """A loop's run compiled once, for any parameter vector (:func:`prepare_loop_run`).
+
+    Attributes
+    ----------
+    ml : ModelLoop
+        The loop.
+    run : casadi.Function
+        ``(x0, t, p, u) -> states`` after each of the steps (fixed-step RK4, ``mapaccum``).
+    times : ndarray
+        The sample times [s].
+    x0, u : ndarray
+        Initial state and the held inputs (the set-point in the reference).
+    wiring : _Wiring
+        The symbolic loop with the disturbance in place.
+    bound : ndarray
+        The states' bounds of the checks (``state_bound × scale``).
+    disturbance : InputDisturbance or None
+        The input disturbance.
+    options : MonitorOptions
+        The checks' settings.
+    """
+
+    ml: Any
+    wiring: _Wiring
+    run: ca.Function
+    times: np.ndarray
+    x0: np.ndarray
+    u: np.ndarray
+    bound: np.ndarray
+    disturbance: InputDisturbance | None
+    options: MonitorOptions
+
+    def finish(self, traj: np.ndarray, p: np.ndarray) -> LoopSimulation:
+        """Check one integrated run and compute its signals and metrics.
+
+        Parameters
+        ----------
+        traj : ndarray (n_x, steps)
+            The states after each step (:attr:`run`'s output for parameters *p*).
+        p : ndarray (n_p,)
+            Its parameter vector.
+
+        Returns
+        -------
+        LoopSimulation
+
+        Raises
+        ------
+        DivergenceError
+            A non-finite or unbounded state, or a failed fixed-step check.
+        """
+        times, u, wiring = self.times, self.u, self.wiring
+        states = np.vstack([self.x0, traj.T])
+        names = self.ml.loop.states.names
+        probe = check_run(wiring.rate, times, states, p, u, self.bound, names, self.options)
+        sig = [
+            np.asarray(v, dtype=float)
+            for v in wiring.signals.map(states.shape[0])(states.T, times[None, :], p, u)
+        ]
+        ua, command, dsig, y, est = (s.T for s in sig)
+        if not (np.isfinite(y).all() and np.isfinite(command).all()):
+            k = int(np.argmax(~(np.isfinite(y).all(axis=1) & np.isfinite(command).all(axis=1))))
+            fail(float(times[k]), "non-finite output", "check the model's output at this state")
+        est_arr = est if wiring.n_estimation else None
+        metrics = step_metrics(
+            times,
+            y[:, 0],
+            float(u[0]),
+            command[:, 0],
+            *((est_arr[:, 0], est_arr[:, 1]) if est_arr is not None else (None, None)),
+        )
+        return _result(
+            self.ml,
+            times,
+            states,
+            y,
+            ua,
+            command[:, 0],
+            dsig[:, 0],
+            est_arr,
+            metrics,
+            self.disturbance,
+            probe,
+            float(u[0]),
+        )
+
+
+def prepare_loop_run(
+    ml: Any,
+    duration: float,
+    dt: float,
+    *,
+    setpoint: float | None = None,
+    disturbance: InputDisturbance | None = None,
+    options: MonitorOptions | None = None,
+) -> PreparedRun:
+    """The run of :func:`simulate_loop` built once, to integrate many parameter vectors.
+
+    The checks' bounds do not depend on the parameters, so every run of a batch is checked
+    as :func:`simulate_loop` checks it.
+
+    Parameters
+    ----------
+    ml : ModelLoop
+        A resolved loop other than the robot.
+    duration, dt : float
+        Simulated time and fixed RK4 step [s].
+    setpoint : float, optional
+        The reference from t = 0.
+    disturbance : InputDisturbance, optional
+        A disturbance on one input.
+    options : MonitorOptions, optional
+        The checks' settings.
+
+    Returns
+    -------
+    PreparedRun
+    """
     steps, h = _check_times(ml, duration, dt)
-    loop, opts = ml.loop, options or MonitorOptions()
+    opts = options or MonitorOptions()
     u = np.array(ml.u0, dtype=float)
     r0 = float(u[0])
     if setpoint is not None:
         u[0] = require_finite("--setpoint", setpoint, ModelError)
     target = _disturbance_target(ml, disturbance)
     wiring = _wire(ml, disturbance, target)
-    x0, p = np.asarray(ml.x0, dtype=float), np.asarray(ml.p0, dtype=float)
+    x0 = np.asarray(ml.x0, dtype=float)
     times = np.arange(steps + 1) * h
     run = rk4_step(wiring.rate, h).mapaccum("loop_run", steps)
-    traj = np.asarray(run(x0, times[None, :-1], p, u), dtype=float)
-    states = np.vstack([x0, traj.T])
     amplitude = abs(disturbance.amplitude) if disturbance is not None else 0.0
     scale = np.maximum.reduce(
         [np.ones_like(x0), np.abs(x0), np.full_like(x0, max(abs(r0), abs(u[0]), amplitude))]
     )
-    probe = check_run(wiring.rate, times, states, p, u, opts.state_bound * scale, loop.states.names, opts)
-    sig = [
-        np.asarray(v, dtype=float)
-        for v in wiring.signals.map(states.shape[0])(states.T, times[None, :], p, u)
-    ]
-    ua, command, dsig, y, est = (s.T for s in sig)
-    if not (np.isfinite(y).all() and np.isfinite(command).all()):
-        k = int(np.argmax(~(np.isfinite(y).all(axis=1) & np.isfinite(command).all(axis=1))))
-        fail(float(times[k]), "non-finite output", "check the model's output at this state")
-    est_arr = est if wiring.n_estimation else None
-    metrics = step_metrics(
-        times,
-        y[:, 0],
-        float(u[0]),
-        command[:, 0],
-        *((est_arr[:, 0], est_arr[:, 1]) if est_arr is not None else (None, None)),
-    )
-    return _result(
-        ml, times, states, y, ua, command[:, 0], dsig[:, 0], est_arr, metrics, disturbance, probe, float(u[0])
-    )
+    return PreparedRun(ml, wiring, run, times, x0, u, opts.state_bound * scale, disturbance, opts)
 
 
 def _check_times(ml: Any, duration: float, dt: float) -> tuple[int, float]:

@@ -38,6 +38,29 @@ def test_each_run_equals_the_loop_resolved_with_its_parameters():
     assert b.metrics["iae"][0] != b.metrics["iae"][1]  # the parameters reach the simulated plant
 
 
+def test_the_mapped_batch_is_bitwise_single_runs_whatever_the_grouping(monkeypatch):
+    """9 runs (groups of 8 and 1, then of 2) give bitwise the metrics of simulate_loop on the
+    loop with each row as its parameter vector."""
+    import dataclasses
+
+    from dmeda_ctrl.models import loop_batch
+
+    ml = resolve_model(f"{PLANTS}:msd", controller=MSD)
+    rows = np.column_stack([np.linspace(0.7, 1.5, 9), np.full(9, 0.4), np.linspace(1.0, 3.0, 9)])
+    dist = InputDisturbance.parse("F:sine:0.2:0.5")
+    b8 = simulate_loop_batch(ml, rows, 1.0, 0.01, setpoint=0.3, disturbance=dist)
+    monkeypatch.setattr(loop_batch, "RUNS_PER_CALL", 2)
+    b2 = simulate_loop_batch(ml, rows, 1.0, 0.01, setpoint=0.3, disturbance=dist)
+    for i, row in enumerate(rows):
+        one = simulate_loop(dataclasses.replace(ml, p0=row), 1.0, 0.01, setpoint=0.3, disturbance=dist)
+        for name, value in one.metrics.to_dict().items():
+            if name in LOOP_METRIC_NAMES:
+                want = np.nan if value is None else value
+                assert np.array_equal(
+                    [b8.metrics[name][i], b2.metrics[name][i]], [want, want], equal_nan=True
+                )
+
+
 def test_a_diverged_run_is_marked_and_the_others_go_on():
     """m = 1e-4 makes the damping pole c/m = 4000 rad/s: far outside RK4's stability region
     at dt = 0.01 s — that run is diverged (its reason and time, metrics NaN), the next is not."""
