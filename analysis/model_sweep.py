@@ -23,7 +23,7 @@ from dmeda_ctrl.errors import DivergenceError
 from dmeda_ctrl.models.batch import BatchResult
 from dmeda_ctrl.models.entry import ModelLoop, resolve_model
 from dmeda_ctrl.models.loop_batch import LOOP_METRIC_NAMES, simulate_loop_batch
-from dmeda_ctrl.models.loop_run import InputDisturbance, simulate_loop
+from dmeda_ctrl.models.loop_run import InputDisturbance, prepare_loop_run, simulate_loop
 from dmeda_ctrl.models.user_model import ControllerSpec
 
 __all__ = ["ModelLoopSpec", "SweepLoop"]
@@ -165,6 +165,24 @@ class ModelLoopSpec:
             setpoint=self.setpoint,
             disturbance=self.input_disturbance(),
             stop=stop,
+        )
+
+    def check_runs(self, duration: float, dt: float) -> None:
+        """Refuse runs that cannot start, before any work: bad times, the ``samples`` limit,
+        a disturbance on an input the loop does not have (the run is built, not integrated).
+
+        Parameters
+        ----------
+        duration, dt : float
+            The study's times [s].
+
+        Raises
+        ------
+        ModelError
+            Naming the problem.
+        """
+        prepare_loop_run(
+            self.build().ml, duration, dt, setpoint=self.setpoint, disturbance=self.input_disturbance()
         )
 
     def describe(self) -> dict[str, Any]:

@@ -294,8 +294,8 @@ def run(args: argparse.Namespace) -> int:
     if args.metric is None:
         args.metric = spec.default_metric
     check_metric(spec, args.metric)
-    if not is_robot_args(args):  # the first run's checks (its times, its disturbance input)
-        spec.run_batch(loop.p0[None, :], {"duration": args.duration, "dt": args.dt})
+    if not is_robot_args(args):  # its times, its disturbance input
+        spec.check_runs(args.duration, args.dt)
     with output_directory(args.out, "dmeda sweep", args.force) as tmp:
         result = robustness_study(
             spec, dists, args.runs, args.duration, args.dt, args.sampling, args.seed,
