@@ -27,8 +27,7 @@ import numpy as np
 
 from dmeda_ctrl.errors import AnalysisError, ConfigError
 from dmeda_ctrl.limits import check_limit
-from dmeda_ctrl.models.batch import BatchResult, simulate_batch
-from dmeda_ctrl.models.closed_loop import ClosedLoop
+from dmeda_ctrl.models.batch import BatchResult
 from dmeda_ctrl.options import require_int
 from dmeda_ctrl.workers import process_pool
 
@@ -45,18 +44,71 @@ __all__ = [
 
 
 class LoopRecipe(Protocol):
-    """What a task needs of its closed loop: a picklable recipe that builds it.
+    """What a study needs of its closed loop: a picklable recipe that builds it and runs it.
 
-    :class:`~dmeda_ctrl.analysis.robustness.LoopSpec` is the study's recipe.
+    :class:`~dmeda_ctrl.analysis.robustness.LoopSpec` is the robot's recipe,
+    :class:`~dmeda_ctrl.analysis.model_sweep.ModelLoopSpec` a ``--model`` loop's.  The
+    class attributes ``metric_names`` (the metrics of its runs), ``histogram_metrics`` and
+    ``default_metric`` name what a study reports.
     """
 
-    def build(self) -> ClosedLoop:
-        """The closed loop of this recipe.
+    @property
+    def metric_names(self) -> tuple[str, ...]:
+        """The metrics of the runs (the keys of :attr:`BatchResult.metrics`)."""
+        ...
+
+    @property
+    def histogram_metrics(self) -> tuple[str, ...]:
+        """The metrics drawn as histograms."""
+        ...
+
+    @property
+    def default_metric(self) -> str:
+        """The ranking / worst-case metric without ``--metric``."""
+        ...
+
+    def build(self) -> Any:
+        """The loop of this recipe: ``parameters`` (a Layout), ``p0``, ``parameter_names``.
 
         Returns
         -------
-        ClosedLoop
+        object
             Built once per process and recipe (a worker rebuilds it from the pickled recipe).
+        """
+        ...
+
+    def run_batch(
+        self,
+        params: np.ndarray,
+        settings: dict[str, Any],
+        seeds: list[int | None] | None = None,
+        stop: threading.Event | None = None,
+    ) -> BatchResult:
+        """The runs of the parameter sets *params*.
+
+        Parameters
+        ----------
+        params : ndarray (k, n_p)
+            Rows of full parameter vectors (by the loop's ``parameters`` layout).
+        settings : dict
+            ``duration``, ``dt`` and the recipe's own settings (:func:`batch_task`).
+        seeds : list, optional
+            Noise seeds per run (a recipe without noise ignores them).
+        stop : threading.Event, optional
+            Set to end the runs early.
+
+        Returns
+        -------
+        BatchResult
+        """
+        ...
+
+    def describe(self) -> dict[str, Any]:
+        """The loop's settings recorded in the study's ``meta``.
+
+        Returns
+        -------
+        dict
         """
         ...
 
@@ -80,6 +132,10 @@ def batch_task(
 ) -> BatchResult:
     """One task of a study (module level: it runs in worker processes and on dask workers).
 
+    The recipe's :meth:`LoopRecipe.run_batch` (the robot's mapped
+    :func:`~dmeda_ctrl.models.batch.simulate_batch`, a model loop's
+    :func:`~dmeda_ctrl.models.loop_batch.simulate_loop_batch`).
+
     Parameters
     ----------
     spec : LoopRecipe
@@ -98,19 +154,7 @@ def batch_task(
     BatchResult
         The metrics and divergence of the task's runs.
     """
-    loop = spec.build()
-    noisy = loop.options.noise > 0
-    return simulate_batch(
-        loop,
-        params,
-        settings["duration"],
-        settings["dt"],
-        initial_offset=settings["initial_offset"],
-        seeds=[int(s) for s in seeds if s is not None] if noisy else None,
-        threads=settings["threads"],
-        runs_per_call=settings.get("runs_per_call"),
-        stop=stop,
-    )
+    return spec.run_batch(params, settings, seeds, stop)
 
 
 def map_tasks(
