@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import itertools
 import math
+import weakref
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -47,6 +49,31 @@ __all__ = [
 _c_bool = ctypes.c_bool
 _c_int = ctypes.c_int
 _c_double = ctypes.c_double
+
+
+#: Adapters of FMI 2 FMUs by the key their FMU passes back to the logger (componentEnvironment).
+_FMI2_ADAPTERS: dict[int, weakref.ReferenceType[Any]] = {}
+_FMI2_KEYS = itertools.count(1)
+_FMI2_LOGGER: list[Any] = []
+
+
+def _fmi2_logger(callback_type: Any) -> Any:
+    """The process's one FMI 2 logger callback (created on first use, kept for the process).
+
+    It hands a message to the adapter whose key the FMU passes as its environment; a message
+    of an FMU that is not an adapter's (FMPy's default callbacks share the native proxy) is
+    dropped — FMPy raises on the status code.
+    """
+    if not _FMI2_LOGGER:
+
+        def log(env: Any, instance: Any, status: Any, category: Any, message: Any) -> None:
+            ref = _FMI2_ADAPTERS.get(env or 0)
+            adapter = ref() if ref is not None else None
+            if adapter is not None:
+                adapter._log(message)
+
+        _FMI2_LOGGER.append(callback_type(log))
+    return _FMI2_LOGGER[0]
 
 
 class FMUAdapter(ModelExchangeCalls):
@@ -183,11 +210,14 @@ class FMUAdapter(ModelExchangeCalls):
 
         fmu = (FMU2Model if self.interface == "ME" else FMU2Slave)(**common)
         cb = fmi2CallbackFunctions()
-
-        def log2(env: Any, instance: Any, status: Any, category: Any, message: Any) -> None:
-            self._log(message)
-
-        cb.logger = fmi2CallbackLoggerTYPE(log2)
+        # one logger for every adapter of the process, never freed: FMPy's native printf proxy
+        # keeps a single global pointer to the last logger it was given, and every FMI 2 FMU
+        # instantiated with FMPy's default callbacks logs through it too — a per-adapter
+        # callback, collected with its adapter, made that FMU's next message a segfault
+        key = next(_FMI2_KEYS)
+        _FMI2_ADAPTERS[key] = weakref.ref(self, lambda _ref, k=key: _FMI2_ADAPTERS.pop(k, None))
+        cb.logger = _fmi2_logger(fmi2CallbackLoggerTYPE)
+        cb.componentEnvironment = key
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         with contextlib.suppress(Exception):  # the proxy (printf formatting) is optional
