@@ -25,11 +25,13 @@ Times are CPU seconds of the stepping loop (``time.process_time``, all threads),
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import math
 import os
+import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -332,8 +334,30 @@ def run_libcosim(spec: PeerSystem, duration: float, step: float) -> dict[str, An
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimSlave import CosimLocalSlave
 
-    log_output_level(CosimLogLevel.ERROR)
+    log_output_level(CosimLogLevel.FATAL)
+    with _native_stdout_to_stderr():  # libcosim logs on stdout: keep `--json` one object
+        return _libcosim_run(spec, duration, step, CosimExecution, CosimLocalSlave, read_model_description)
 
+
+@contextlib.contextmanager
+def _native_stdout_to_stderr() -> Iterator[None]:
+    """Within the block, what native code writes on file descriptor 1 goes to descriptor 2."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def _libcosim_run(
+    spec: PeerSystem, duration: float, step: float, execution: Any, local_slave: Any, model_description: Any
+) -> dict[str, Any]:
+    """The body of :func:`run_libcosim` (libcosimpy's classes passed in)."""
+    CosimExecution, CosimLocalSlave, read_model_description = execution, local_slave, model_description
     n = int(math.ceil(duration / step - 1e-9))
     ex = CosimExecution.from_step_size(step_size=int(round(step * 1e9)))
     index, slaves, vrs = {}, [], {}
