@@ -7,6 +7,8 @@
     dmeda fmu export --model FILE.py:FUNC [--fmi 3|2] [--interface me|cs] --out FILE.fmu
     dmeda fmu export --model NAME|FILE.py:FUNC --kind plant|closed-loop|controller [--output ... --b0 ...]
                      --out FILE.fmu
+    dmeda fmu export --model NAME|FILE.py:FUNC --kind controller --period T [--method zoh|tustin|euler]
+                     [--form predictive|current] [--delay-samples N] [--fmi 3|2] --out FILE.fmu
     dmeda fmu validate FILE.fmu [--json]
     dmeda fmu simulate FILE.fmu [--interface me|cs] [--duration T] [--step H] [--solver CVode|Euler]
                                 [--tolerance TOL] [--timeout S] [--set NAME=VALUE ...] [--csv F] [--json]
@@ -27,11 +29,13 @@ from . import config_from_args
 from .model_options import (
     RobotOption,
     add_model_arguments,
+    add_period_arguments,
     check_robot_options,
     controller_from_args,
     is_robot_args,
     model_from_args,
 )
+from .track_model import check_period_args
 
 HELP = "export the plant / closed loop as FMUs, validate, simulate and co-simulate them"
 
@@ -100,7 +104,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action=RobotOption,
         help="robot: plant disturbance inside the closed-loop FMU (default constant; closed loop only)",
     )
-    p.add_argument("--fixed-step", type=float, default=1e-3, help="internal RK4 step of CS FMUs [s]")
+    add_period_arguments(
+        p,
+        "--kind controller of a --model ADRC loop: export its discrete controller at sample period "
+        "T [s], a Co-Simulation FMU whose communication step is T",
+        "with --period: the discretisation of the controller, zoh (default), tustin or euler",
+    )
+    p.add_argument(
+        "--fixed-step",
+        type=float,
+        default=None,
+        help="internal RK4 step of CS FMUs [s] (default 1e-3; not with --period: the step is T)",
+    )
     p.add_argument(
         "--out",
         required=True,
@@ -207,6 +222,7 @@ def _check_export_options(args: argparse.Namespace, kind: str) -> None:
 
 
 def _export(args, config) -> int:
+    from ..fmu.build import DEFAULT_FIXED_STEP
     from ..fmu.export import (
         export_closed_loop_fmu,
         export_controller_fmu,
@@ -220,6 +236,11 @@ def _export(args, config) -> int:
     if kind == "model" and (robot or ":" not in args.model):
         raise FMUInputError("--model FILE.py:FUNC goes with --kind model (or no --kind)")
     _check_export_options(args, kind)
+    if args.period is not None:
+        res = _export_discrete_controller(args, kind)
+        return _report_export(args, res)
+    check_period_args(args)  # --method/--form/--delay-samples without --period
+    args.fixed_step = DEFAULT_FIXED_STEP if args.fixed_step is None else args.fixed_step
     reference = args.reference or "circle"
     interface = args.interface or ("me" if args.fmi == 3 else "cs")
     common = {"fmi": args.fmi, "interface": interface}
@@ -249,6 +270,11 @@ def _export(args, config) -> int:
             fixed_step=args.fixed_step,
             **common,
         )
+    return _report_export(args, res)
+
+
+def _report_export(args: argparse.Namespace, res: Any) -> int:
+    """Print what ``fmu export`` wrote."""
     d = res.to_dict()
     emit(
         args,
@@ -257,6 +283,52 @@ def _export(args, config) -> int:
         f"{len(d['variables'])} variables); validate_fmu: no problems",
     )
     return 0
+
+
+def _export_discrete_controller(args: argparse.Namespace, kind: str) -> Any:
+    """``--model … --kind controller --period T``: the discrete controller as a CS FMU.
+
+    The controller of :func:`~dmeda_ctrl.models.discrete_control.discretise`, started from
+    the loop's operating point like ``dmeda track --model … --period T``
+    (:func:`~dmeda_ctrl.models.sampled_loop.simulate_sampled_loop`).
+    """
+    import dataclasses
+
+    from ..fmu.discrete_controller import export_discrete_controller_fmu
+    from ..models.adrc import ADRCLoop
+    from ..models.discrete_control import discretise
+    from ..models.model_file import identifier_from
+
+    if kind != "controller":
+        raise FMUInputError(f"--period applies to --kind controller (the discrete controller), not {kind}")
+    if is_robot_args(args):
+        raise FMUInputError(
+            "--period with the robot: its discrete DME-DA is not exported as an FMU; "
+            "give --model NAME|FILE.py:FUNC with an ADRC loop"
+        )
+    if args.interface == "me":
+        raise FMUInputError(
+            "--period exports a Co-Simulation FMU (its communication step is T): drop --interface me"
+        )
+    if args.fixed_step is not None:
+        raise FMUInputError("--fixed-step does not apply with --period: the FMU steps at T")
+    check_robot_options(args)
+    check_period_args(args)
+    ml = model_from_args(args)
+    if not isinstance(ml.loop, ADRCLoop):
+        raise FMUInputError(
+            f"{ml.name}: --period discretises an ADRC loop's controller; this loop is not one"
+        )
+    ctrl = discretise(
+        ml.loop,
+        args.period,
+        args.method or "zoh",
+        args.form or "predictive",
+        delay_samples=args.delay_samples or 0,
+    )
+    n_plant = ml.loop.states.group("plant").size
+    ctrl = dataclasses.replace(ctrl, initial_state=ctrl.state_from_observer(ml.x0[n_plant:]))
+    return export_discrete_controller_fmu(ctrl, args.out, fmi=args.fmi, identifier=identifier_from(args.out))
 
 
 def _export_model_loop(args: argparse.Namespace, kind: str, common: dict[str, Any]) -> Any:

@@ -21,14 +21,16 @@ import argparse
 import math
 from typing import Any
 
-from ..cli import finite_float, positive_float
+from ..cli import finite_float, nonnegative_int, positive_float
 from ..errors import ModelError
 from ..models.entry import ModelLoop, model_names, resolve_model
 from ..models.user_model import ControllerSpec, ModelConfig, load_model_config
 from . import config_from_args
 
 __all__ = [
+    "DISCRETISATIONS",
     "add_model_arguments",
+    "add_period_arguments",
     "model_from_args",
     "model_request",
     "controller_from_args",
@@ -36,6 +38,10 @@ __all__ = [
     "RobotOption",
     "check_robot_options",
 ]
+
+
+#: ``--method`` values that discretise the controller (``--period``).
+DISCRETISATIONS = ("zoh", "tustin", "euler")
 
 
 class RobotOption(argparse.Action):
@@ -112,6 +118,42 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--trim", action="store_true", help="solve the constant control input that holds --x0 at rest"
+    )
+
+
+def add_period_arguments(
+    parser: argparse.ArgumentParser, period_help: str, method_help: str | None = None
+) -> None:
+    """Add ``--period T``, ``--form``, ``--delay-samples N`` (and ``--method``) of the discrete controller.
+
+    All default to ``None`` (not given), so that a command can refuse them without
+    ``--period`` (:func:`dmeda_ctrl.commands.track_model.check_period_args`).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        A command's parser.
+    period_help : str
+        The help of ``--period`` (what the command does with the period).
+    method_help : str, optional
+        Given: also add ``--method zoh|tustin|euler`` with this help (a command whose
+        ``--method`` means something else too adds its own).
+    """
+    parser.add_argument("--period", type=float, default=None, metavar="T", help=period_help)
+    if method_help is not None:
+        parser.add_argument("--method", choices=DISCRETISATIONS, default=None, help=method_help)
+    parser.add_argument(
+        "--form",
+        choices=("predictive", "current"),
+        default=None,
+        help="with --period: the discrete observer's form (default predictive)",
+    )
+    parser.add_argument(
+        "--delay-samples",
+        type=nonnegative_int,
+        default=None,
+        metavar="N",
+        help="with --period: computation delay of N samples (default 0)",
     )
 
 

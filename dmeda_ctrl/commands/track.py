@@ -34,12 +34,14 @@ from ..errors import ConfigError, DivergenceError
 from ..limits import check_limit
 from . import config_from_args
 from .model_options import (
+    DISCRETISATIONS,
     RobotOption,
     add_model_arguments,
+    add_period_arguments,
     is_robot_args,
     model_from_args,
 )
-from .track_model import DISCRETISATIONS, check_period_args, run_model
+from .track_model import check_period_args, run_model
 from .track_model import diverged as _diverged
 from .track_model import finite as _finite
 
@@ -177,7 +179,11 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
         help="robot: rk4 compiled fixed step (fast, default) or cvodes adaptive (accurate); "
         "with --period: the controller's discretisation zoh (default), tustin or euler",
     )
-    _add_period_arguments(parser)
+    add_period_arguments(
+        parser,
+        "run the controller (a --model loop's ADRC, the robot's DME-DA) discretely at sample "
+        "period T [s], held between samples (ZOH) on the continuous plant; --dt must divide T",
+    )
     parser.add_argument(
         "--seed",
         type=nonnegative_int,
@@ -190,31 +196,6 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_output_file(parser, "--csv", metavar="FILE", default=None, help="write the time series as CSV")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-
-
-def _add_period_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--period`` and the discrete controller's form and delay (a --model ADRC loop)."""
-    parser.add_argument(
-        "--period",
-        type=float,
-        default=None,
-        metavar="T",
-        help="run the controller (a --model loop's ADRC, the robot's DME-DA) discretely at sample "
-        "period T [s], held between samples (ZOH) on the continuous plant; --dt must divide T",
-    )
-    parser.add_argument(
-        "--form",
-        choices=("predictive", "current"),
-        default=None,
-        help="with --period: the discrete observer's form (default predictive)",
-    )
-    parser.add_argument(
-        "--delay-samples",
-        type=nonnegative_int,
-        default=None,
-        metavar="N",
-        help="with --period: computation delay of N samples (default 0)",
-    )
 
 
 def _reference_duration(spec: str) -> float | None:

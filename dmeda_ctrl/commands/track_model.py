@@ -17,15 +17,12 @@ from typing import Any
 
 from ..cli import emit
 from ..errors import ConfigError, DivergenceError
-from .model_options import check_robot_options, model_from_args
+from .model_options import DISCRETISATIONS, check_robot_options, model_from_args
 
 __all__ = ["DISCRETISATIONS", "check_period_args", "diverged", "finite", "run_model"]
 
 #: Simulated time of a ``--model`` loop without ``--duration`` [s].
 _DEFAULT_MODEL_DURATION = 10.0
-
-#: ``--method`` values that discretise the controller (``--period``).
-DISCRETISATIONS = ("zoh", "tustin", "euler")
 
 
 def finite(name: str, value: float | None, low: float | None = None, strict: bool = False) -> None:
