@@ -443,6 +443,41 @@ def test_export_model_controller_runs_against_the_toolbox_loop(cli, tmp_path):
         (["--model", "cartpole", "--kind", "plant", "--set", "M=x"], "--set M=x: not a number"),
         (["--model", "cartpole", "--set", "M=-1"], "M"),
         (["--model", "cartpole", "--kind", "controller", "--output", "thetaa"], "did you mean 'theta'"),
+        (
+            ["--model", "cartpole", "--kind", "plant", "--period", "0.01"],
+            "--period applies to --kind controller (the discrete controller), not plant",
+        ),
+        (
+            ["--model", "cartpole", "--kind", "closed-loop", "--period", "0.01"],
+            "--period applies to --kind controller (the discrete controller), not closed-loop",
+        ),
+        (["--kind", "controller", "--period", "0.01"], "--period with the robot: its discrete DME-DA"),
+        (
+            ["--model", "cartpole", "--kind", "controller", "--period", "0.01", "--interface", "me"],
+            "--period exports a Co-Simulation FMU (its communication step is T): drop --interface me",
+        ),
+        (
+            ["--model", "cartpole", "--kind", "controller", "--period", "0.01", "--fixed-step", "1e-3"],
+            "--fixed-step does not apply with --period",
+        ),
+        (["--model", "cartpole", "--kind", "controller", "--period", "0"], "--period must be > 0"),
+        (["--model", "cartpole", "--kind", "controller", "--period", "nan"], "--period must be finite"),
+        (
+            ["--model", "cartpole", "--kind", "controller", "--form", "current"],
+            "--form is an option of the discrete controller: it needs --period T",
+        ),
+        (
+            ["--model", "cartpole", "--kind", "controller", "--method", "tustin"],
+            "--method tustin discretises the controller: it needs --period T",
+        ),
+        (
+            ["--model", "cartpole", "--kind", "controller", "--period", "0.01", "--method", "rk4"],
+            "invalid choice",
+        ),
+        (
+            ["--model", "{plants}:p_controlled_msd", "--kind", "controller", "--period", "0.01"],
+            "--period discretises an ADRC loop's controller; this loop is not one",
+        ),
     ],
 )
 def test_export_model_kind_bad_input_one_line_exit_2(cli, tmp_path, argv, message):
@@ -452,6 +487,55 @@ def test_export_model_kind_bad_input_one_line_exit_2(cli, tmp_path, argv, messag
     err = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(err) == 1 and message in err[0], proc.stderr
     assert not out.exists() and proc.stdout == ""
+
+
+def test_export_discrete_controller_cosimulated_with_the_plant_fmu_equals_track_period(cli, tmp_path):
+    """``fmu export --model cartpole --kind controller --period 0.01`` (Tustin, current form, one
+    sample of delay) and the plant FMU (``--kind plant --fmi 2``: CS, internal RK4 at 1 ms),
+    connected x -> controller, controller F -> plant in a System at the communication step T,
+    from rest to a 0.5 m set-point: the plant states, the controller states and the command at
+    the 301 communication points equal simulate_sampled_loop (what ``track --model cartpole
+    --period 0.01 --dt 1e-3`` runs: the same RK4 steps, the same discrete step) to 1e-9 of
+    their peak (measured: bitwise equal)."""
+    from dmeda_ctrl.fmu.blocks import FMUBlock
+    from dmeda_ctrl.fmu.system import System
+    from dmeda_ctrl.models.entry import resolve_model
+    from dmeda_ctrl.models.sampled_loop import simulate_sampled_loop
+
+    T, options = 0.01, ("--method", "tustin", "--form", "current", "--delay-samples", "1")
+    ctrl, plant = tmp_path / "ctrl.fmu", tmp_path / "plant.fmu"
+    proc = cli(
+        "fmu", "export", "--model", "cartpole", "--kind", "controller", "--period", str(T), *options,
+        "--fmi", "2", "--out", str(ctrl), "--json",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    info = json.loads(proc.stdout)
+    assert info["interface"] == "CoSimulation" and info["fixed_step"] == T and info["problems"] == []
+    assert info["variables"] == ["eso_z1", "eso_z2", "eso_z3", "u_hist0", "x", "x_ref", "F"]
+    proc = cli("fmu", "export", "--model", "cartpole", "--kind", "plant", "--fmi", "2", "--out", str(plant))
+    assert proc.returncode == 0, proc.stderr
+    blocks = [FMUBlock("plant", plant), FMUBlock("ctrl", ctrl)]
+    with System(blocks, [("plant.x", "ctrl.x"), ("ctrl.F", "plant.F")], start={"ctrl.x_ref": 0.5}) as s:
+        res = s.run(3.0, T)
+    sim = simulate_sampled_loop(
+        resolve_model("cartpole"),
+        3.0,
+        1e-3,
+        T,
+        method="tustin",
+        form="current",
+        delay_samples=1,
+        setpoint=0.5,
+    )
+    at = np.arange(0, sim.t.size, 10)  # the samples: T = 10 dt
+    assert res.complete and res.time.size == 301 and np.abs(res.time - sim.t[at]).max() <= 1e-12
+    names = ["plant.x", "plant.theta", "plant.dx", "plant.dtheta", "ctrl.eso_z1", "ctrl.eso_z2"]
+    names += ["ctrl.eso_z3", "ctrl.u_hist0"]
+    for j, name in enumerate(names):
+        want = sim.states[at, j]
+        assert np.abs(res.outputs[name] - want).max() <= 1e-9 * max(1.0, np.abs(want).max()), name
+    assert np.abs(res.outputs["ctrl.F"] - sim.command[at]).max() <= 1e-9 * np.abs(sim.command).max()
+    assert abs(res.outputs["plant.x"][-1] - 0.5) < 0.05  # tracking: not a trivial run
 
 
 def _robot_ssd(tmp_path, experiment: str = "") -> str:
