@@ -294,6 +294,8 @@ def _export_discrete_controller(args: argparse.Namespace, kind: str) -> Any:
     """
     import dataclasses
 
+    import numpy as np
+
     from ..fmu.discrete_controller import export_discrete_controller_fmu
     from ..models.adrc import ADRCLoop
     from ..models.discrete_control import discretise
@@ -327,7 +329,8 @@ def _export_discrete_controller(args: argparse.Namespace, kind: str) -> Any:
         delay_samples=args.delay_samples or 0,
     )
     n_plant = ml.loop.states.group("plant").size
-    ctrl = dataclasses.replace(ctrl, initial_state=ctrl.state_from_observer(ml.x0[n_plant:]))
+    x0 = np.asarray(ml.x0, dtype=float)  # a loop closed here always has its operating point
+    ctrl = dataclasses.replace(ctrl, initial_state=ctrl.state_from_observer(x0[n_plant:]))
     return export_discrete_controller_fmu(ctrl, args.out, fmi=args.fmi, identifier=identifier_from(args.out))
 
 

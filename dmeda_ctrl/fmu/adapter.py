@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import itertools
 import math
 import weakref
@@ -55,6 +56,11 @@ _c_double = ctypes.c_double
 _FMI2_ADAPTERS: dict[int, weakref.ReferenceType[Any]] = {}
 _FMI2_KEYS = itertools.count(1)
 _FMI2_LOGGER: list[Any] = []
+
+
+def _forget_adapter(key: int, _ref: Any) -> None:
+    """Weak-reference callback: an adapter was collected, its key goes."""
+    _FMI2_ADAPTERS.pop(key, None)
 
 
 def _fmi2_logger(callback_type: Any) -> Any:
@@ -215,7 +221,7 @@ class FMUAdapter(ModelExchangeCalls):
         # instantiated with FMPy's default callbacks logs through it too — a per-adapter
         # callback, collected with its adapter, made that FMU's next message a segfault
         key = next(_FMI2_KEYS)
-        _FMI2_ADAPTERS[key] = weakref.ref(self, lambda _ref, k=key: _FMI2_ADAPTERS.pop(k, None))
+        _FMI2_ADAPTERS[key] = weakref.ref(self, functools.partial(_forget_adapter, key))
         cb.logger = _fmi2_logger(fmi2CallbackLoggerTYPE)
         cb.componentEnvironment = key
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
