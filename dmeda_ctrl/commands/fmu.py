@@ -128,7 +128,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _simulation_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
-    """Arguments of ``validate``, ``simulate`` and ``cosim``."""
+    """Arguments of ``validate``, ``simulate`` and (:func:`_cosim_arguments`) ``cosim``."""
     plain = _common_options(config=False)  # validate and simulate read no configuration
     p = sub.add_parser("validate", parents=[plain], help="check an FMU (CRCs, limits, fmpy.validation)")
     p.add_argument("fmu", metavar="FILE.fmu")
@@ -157,7 +157,11 @@ def _simulation_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--csv", metavar="FILE", help="write the result table as CSV")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    _cosim_arguments(sub, common)
 
+
+def _cosim_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
+    """Arguments of ``cosim``."""
     p = sub.add_parser(
         "cosim", parents=[common], help="co-simulate a system file, or a plant FMU with DME-DA"
     )

@@ -70,6 +70,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--sampling", default="lhs", choices=("lhs", "sobol", "random"), help="design (default lhs)"
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the design and the noise (default 0)")
+    _add_run_arguments(parser)
+    _add_study_arguments(parser)
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    add_model_arguments(parser)
+
+
+def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """What each run simulates: the robot's scenario or a --model loop's step."""
     robot: dict = {"action": RobotOption}
     parser.add_argument(
         "--reference",
@@ -130,6 +138,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         **robot,
     )
     parser.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="robot: threads of each task's mapped simulation (default 1)",
+        **robot,
+    )
+
+
+def _add_study_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ranking metric, the worst-case search and where the runs execute."""
+    parser.add_argument(
         "--metric",
         default=None,
         help="ranking / worst-case metric (default position_error_max for the robot, iae for a --model)",
@@ -158,15 +177,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--scheduler", default=None, metavar="ADDRESS", help="dask.distributed scheduler (--executor dask)"
     )
-    parser.add_argument(
-        "--threads",
-        type=int,
-        default=1,
-        help="robot: threads of each task's mapped simulation (default 1)",
-        **robot,
-    )
-    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    add_model_arguments(parser)
 
 
 def _check(args: argparse.Namespace) -> None:
