@@ -19,13 +19,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import casadi as ca
-
 __all__ = ["motor", "main"]
 
 
 def motor() -> dict[str, Any]:
     """The DC motor as ``export_model`` arguments (ode Function + named signals).
+
+    The same model is the built-in ``--model dcmotor``
+    (:func:`dmeda_ctrl.models.builtin.dc_motor_model`); this file shows the form a model file
+    of your own takes.
 
     Returns
     -------
@@ -33,23 +35,9 @@ def motor() -> dict[str, Any]:
         ``ode``, ``states``, ``inputs``, ``parameters`` (``(name, unit, description,
         default, minimum)`` tuples).
     """
-    x, u, p = ca.SX.sym("x", 3), ca.SX.sym("u", 1), ca.SX.sym("p", 5)
-    J, b, K, R, L = (p[i] for i in range(5))
-    omega, current = x[1], x[2]
-    xdot = ca.vertcat(omega, (K * current - b * omega) / J, (u[0] - R * current - K * omega) / L)
-    return {
-        "ode": ca.Function("dc_motor", [x, u, p], [xdot], ["x", "u", "p"], ["xdot"]),
-        "states": [("theta", "rad"), ("omega", "rad/s"), ("current", "A")],
-        "inputs": [("V", "V", "armature voltage")],
-        "parameters": [
-            ("J", "kg.m2", "rotor inertia", 0.01, 1e-9),
-            ("b", "N.m.s", "viscous friction", 0.1, 0.0),
-            ("K", "N.m/A", "torque and back-emf constant", 0.01, 1e-9),
-            ("R", "Ohm", "armature resistance", 1.0, 1e-9),
-            ("L", "H", "armature inductance", 0.5, 1e-9),
-        ],
-        "description": "DC motor (angle, speed, current; armature voltage)",
-    }
+    from dmeda_ctrl.models.builtin import dc_motor_model
+
+    return dc_motor_model()
 
 
 def main(out_dir: str | Path) -> dict[str, Any]:

@@ -20,7 +20,7 @@ from dmeda_ctrl.layout import layout
 from .lagrange import LagrangianSystem
 from .user_model import ControllerSpec
 
-__all__ = ["BuiltinModel", "BUILTIN_MODELS", "CARTPOLE_PARAMETERS", "cartpole_system"]
+__all__ = ["BuiltinModel", "BUILTIN_MODELS", "CARTPOLE_PARAMETERS", "cartpole_system", "dc_motor_model"]
 
 #: Cart-pole parameters (names, units, defaults; masses and lengths > 0).
 CARTPOLE_PARAMETERS = layout(
@@ -93,6 +93,55 @@ def _cartpole_controller(p: Mapping[str, float]) -> ControllerSpec:
     )
 
 
+def dc_motor_model() -> dict[str, Any]:
+    """The DC motor as ``export_model`` arguments (ode Function + named signals).
+
+    ``θ' = ω``, ``J ω' = K i − b ω``, ``L i' = V − R i − K ω``: angle, speed and armature
+    current driven by the armature voltage V.
+
+    Returns
+    -------
+    dict
+        ``ode``, ``states``, ``inputs``, ``parameters`` (``(name, unit, description,
+        default, minimum)`` tuples) and ``description``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = dc_motor_model()
+    >>> xdot = m["ode"]([0.0, 1.0, 0.0], [0.0], [0.01, 0.1, 0.01, 1.0, 0.5])
+    >>> np.asarray(xdot).ravel().tolist()  # the speed decays through b, back-emf drives i
+    [1.0, -10.0, -0.02]
+    """
+    x, u, p = ca.SX.sym("x", 3), ca.SX.sym("u", 1), ca.SX.sym("p", 5)
+    J, b, K, R, L = (p[i] for i in range(5))
+    omega, current = x[1], x[2]
+    xdot = ca.vertcat(omega, (K * current - b * omega) / J, (u[0] - R * current - K * omega) / L)
+    return {
+        "ode": ca.Function("dc_motor", [x, u, p], [xdot], ["x", "u", "p"], ["xdot"]),
+        "states": [("theta", "rad"), ("omega", "rad/s"), ("current", "A")],
+        "inputs": [("V", "V", "armature voltage")],
+        "parameters": [
+            ("J", "kg.m2", "rotor inertia", 0.01, 1e-9),
+            ("b", "N.m.s", "viscous friction", 0.1, 0.0),
+            ("K", "N.m/A", "torque and back-emf constant", 0.01, 1e-9),
+            ("R", "Ohm", "armature resistance", 1.0, 1e-9),
+            ("L", "H", "armature inductance", 0.5, 1e-9),
+        ],
+        "description": "DC motor (angle, speed, current; armature voltage)",
+    }
+
+
+def _dc_motor_controller(p: Mapping[str, float]) -> ControllerSpec:
+    # the angle through the voltage: relative degree 3, b0 = K / (J L) = 2 at the defaults
+    return ControllerSpec(
+        output="theta",
+        control_input="V",
+        b0=float(p["K"]) / (float(p["J"]) * float(p["L"])),
+        controller_bandwidth=5.0,
+    )
+
+
 #: The built-in models by name (``robot`` is handled by :mod:`.entry`).
 BUILTIN_MODELS: dict[str, BuiltinModel] = {
     "cartpole": BuiltinModel(
@@ -100,5 +149,11 @@ BUILTIN_MODELS: dict[str, BuiltinModel] = {
         "cart-pole (cart position x through the force F; pendulum hanging)",
         lambda: cartpole_system().derive(),
         _cartpole_controller,
+    ),
+    "dcmotor": BuiltinModel(
+        "dcmotor",
+        "DC motor (angle theta through the armature voltage V)",
+        dc_motor_model,
+        _dc_motor_controller,
     ),
 }

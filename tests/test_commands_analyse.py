@@ -200,6 +200,20 @@ def _console_blocks(text: str) -> list[tuple[list[str], list[str]]]:
     return blocks
 
 
+def _docs():
+    """The checkout's docs/: beside these tests, else under ``$DMEDA_SOURCE_ROOT`` (``.ci/test``
+    runs a copy of tests/ and examples/ outside the checkout)."""
+    import os
+    from pathlib import Path
+
+    for root in (Path(__file__).resolve().parents[1], os.environ.get("DMEDA_SOURCE_ROOT")):
+        if root and (Path(root) / "docs").is_dir():
+            return Path(root) / "docs"
+    if os.environ.get("CI"):
+        pytest.fail("docs/ not found: set DMEDA_SOURCE_ROOT to the checkout")
+    pytest.skip("no source checkout (docs/) beside the tests")
+
+
 def test_your_system_page_commands_run_and_print_what_it_shows(capsys, tmp_path, monkeypatch):
     """docs/your_system.rst: every ``$ dmeda`` command exits 0 (run from a scratch folder,
     example paths made absolute) and prints every line the page shows under it."""
@@ -207,7 +221,7 @@ def test_your_system_page_commands_run_and_print_what_it_shows(capsys, tmp_path,
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    blocks = _console_blocks((root / "docs" / "your_system.rst").read_text(encoding="utf-8"))
+    blocks = _console_blocks((_docs() / "your_system.rst").read_text(encoding="utf-8"))
     assert len(blocks) >= 5
     monkeypatch.chdir(tmp_path)
     for commands, expected in blocks:
@@ -294,10 +308,8 @@ def test_deployment_page_analysis_commands_run_and_print_what_it_shows(capsys, t
     """docs/deployment.rst: every ``$ dmeda analyse`` command of a console block exits 0 and
     prints the lines the page shows under it."""
     import shlex
-    from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
-    blocks = _console_blocks((root / "docs" / "deployment.rst").read_text(encoding="utf-8"))
+    blocks = _console_blocks((_docs() / "deployment.rst").read_text(encoding="utf-8"))
     blocks = [b for b in blocks if b[0] and all(c.startswith("$ dmeda analyse ") for c in b[0])]
     assert len(blocks) >= 2
     monkeypatch.chdir(tmp_path)

@@ -76,7 +76,7 @@ def test_a_model_closed_by_the_shared_options(tmp_path, capsys):
     [
         # the shared model loader's messages (dmeda_ctrl.commands.model_options), as every command's
         (["--model", "nowhere.py:msd_loop"], "--model file 'nowhere.py' does not exist"),
-        (["--model", f"{MODEL}"], "is neither a built-in (robot, cartpole) nor FILE.py:FUNC"),
+        (["--model", f"{MODEL}"], "is neither a built-in (robot, cartpole, dcmotor) nor FILE.py:FUNC"),
         (["--model", f"{MODEL}:missing"], "no function 'missing'"),
         (["--model", f"{MODEL}:not_a_loop"], "must return a model with ode() and layouts"),
         (["--model", str(PLANTS) + ":p_controlled_msd"], "discretise needs an ADRCLoop, got PLoop"),

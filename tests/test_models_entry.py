@@ -146,13 +146,14 @@ def test_controller_options_are_refused_for_a_loop_and_the_robot():
     with pytest.raises(ModelError, match=r"for a user model, not the robot"):
         resolve_model("robot", controller=ADRC)
     with pytest.raises(
-        ModelError, match=r"neither a built-in \(robot, cartpole\) nor FILE.py:FUNC; did you mean 'cartpole'"
+        ModelError,
+        match=r"neither a built-in \(robot, cartpole, dcmotor\) nor FILE.py:FUNC; did you mean 'cartpole'",
     ):
         resolve_model("cartpol")
 
 
 def test_builtin_cartpole_and_its_parameter_dependent_b0():
-    assert model_names() == ("robot", "cartpole")
+    assert model_names() == ("robot", "cartpole", "dcmotor")
     ml = resolve_model("cartpole", parameters={"M": 2.0})
     assert ml.controller.b0 == 0.5 and ml.loop.b0 == 0.5
     assert ml.controller.controller_bandwidth == 1.5 and ml.controller.observer_bandwidth == 8.0
@@ -201,3 +202,18 @@ def test_a_time_varying_ode_and_a_broken_loop_are_refused():
         )
     with pytest.raises(ModelError, match=r"broken_loop\(\): the loop's 'cut' must be a casadi.Function"):
         resolve_model(_ref("broken_loop"))
+
+
+def test_the_dc_motor_built_in_is_the_example_closed_on_its_angle():
+    """``--model dcmotor`` = examples/dc_motor.py:motor closed by ADRC on θ with b0 = K/(J L)
+    = 2 and ω_c = 5 (the docs page's angle loop): the same closed-loop Jacobian (exactly)."""
+    from dmeda_ctrl.analysis.linearisation import linearise
+    from examples import dc_motor
+
+    spec = ControllerSpec(output="theta", b0=2.0, controller_bandwidth=5.0)
+    builtin = resolve_model("dcmotor")
+    assert builtin.controller.b0 == 2.0 and builtin.controller.output == "theta"
+    example = resolve_model(f"{dc_motor.__file__}:motor", controller=spec)
+    a = linearise(builtin.loop, builtin.x0, builtin.u0, builtin.p0).A
+    b = linearise(example.loop, example.x0, example.u0, example.p0).A
+    assert a.shape == (7, 7) and np.array_equal(a, b)

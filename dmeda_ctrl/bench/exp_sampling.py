@@ -9,14 +9,13 @@
   order: relative residual at most :data:`FIRST_ORDER_RTOL` at T = 1e-4 s, and falling by
   at least :data:`SECOND_ORDER_FACTOR` from T = 1e-3 s (the residual is O(T²)).
 
-Cases: the built-in cart-pole and the DC motor example (``examples/dc_motor.py``) closed on
+Cases: the built-in cart-pole and the built-in DC motor (``--model dcmotor``) closed on
 its angle, zoh predictive observer.  The analysis time is a timing table.
 """
 
 from __future__ import annotations
 
 import time
-from pathlib import Path
 from typing import Any
 
 from .results import BenchContext, ExperimentResult, Table
@@ -41,11 +40,6 @@ FIRST_ORDER_RTOL = 1e-2
 SECOND_ORDER_FACTOR = 50.0
 
 
-def _motor() -> Path:
-    """``examples/dc_motor.py`` of the source tree (not in a wheel: the case is then skipped)."""
-    return Path(__file__).resolve().parents[2] / "examples" / "dc_motor.py"
-
-
 def _case(name: str) -> dict[str, Any]:
     from dmeda_ctrl.analysis.model_loop import analyse_model_loop
     from dmeda_ctrl.analysis.sampled_loop import analyse_sampled_loop, sampled_loop
@@ -58,7 +52,7 @@ def _case(name: str) -> dict[str, Any]:
         ml = resolve_model("cartpole")
     else:
         ml = resolve_model(
-            f"{_motor()}:motor", controller=ControllerSpec(output="theta", b0=2.0, controller_bandwidth=5.0)
+            "dcmotor", controller=ControllerSpec(output="theta", b0=2.0, controller_bandwidth=5.0)
         )
     (cont,) = analyse_model_loop(ml).channels
     t0 = time.perf_counter()
@@ -100,9 +94,7 @@ def sampling_targets(quick: bool = False) -> dict[str, Any]:
         ``cases`` (name -> numbers) and the tolerances.
     """
     del quick
-    cases = {"cartpole": _case("cartpole")}
-    if _motor().is_file():
-        cases["dc motor (angle)"] = _case("motor")
+    cases = {"cartpole": _case("cartpole"), "dc motor (angle)": _case("motor")}
     return {
         "cases": cases,
         "convergence_deg": CONVERGENCE_DEG,
@@ -170,8 +162,6 @@ def sampling(ctx: BenchContext) -> ExperimentResult:
         ],
         data=data,
     )
-    if "dc motor (angle)" not in data["cases"]:
-        res.notes.append("the DC motor case needs examples/dc_motor.py (source tree); not run here.")
     missed = [r["case"] for r in rows if r["targets"] != "met"]
     res.notes.append(
         "sampled-data targets: " + ("all met." if not missed else f"NOT met for {', '.join(missed)}.")
