@@ -23,3 +23,10 @@ def test_statistics_helpers():
 
     y = x + rng.normal(scale=0.5, size=20)
     assert wilcoxon_p(y, x) == pytest.approx(wilcoxon(y, x).pvalue)
+
+
+def test_targets_note_says_all_met_or_names_the_misses():
+    from dmeda_ctrl.bench.results import targets_note
+
+    assert targets_note("sampled-data targets", []) == "sampled-data targets: all met."
+    assert targets_note("speed targets", ["a", "b"]) == "speed targets: NOT met for a, b."

@@ -18,7 +18,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from .results import BenchContext, ExperimentResult, Table
+from .results import BenchContext, ExperimentResult, Table, targets_note
 from .runner import Task, map_tasks
 
 __all__ = [
@@ -163,7 +163,5 @@ def sampling(ctx: BenchContext) -> ExperimentResult:
         data=data,
     )
     missed = [r["case"] for r in rows if r["targets"] != "met"]
-    res.notes.append(
-        "sampled-data targets: " + ("all met." if not missed else f"NOT met for {', '.join(missed)}.")
-    )
+    res.notes.append(targets_note("sampled-data targets", missed))
     return res

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from .results import BenchContext, ExperimentResult, Table
+from .results import BenchContext, ExperimentResult, Table, targets_note
 from .runner import Task, map_tasks
 
 __all__ = ["model_loop_targets", "model", "POLE_MARGIN_RTOL", "FD_RTOL"]
@@ -187,7 +187,5 @@ def model(ctx: BenchContext) -> ExperimentResult:
         data=data,
     )
     missed = [r["case"] for r in rows if r["targets"] != "met"]
-    res.notes.append(
-        "analyse loop --model targets: " + ("all met." if not missed else f"NOT met for {', '.join(missed)}.")
-    )
+    res.notes.append(targets_note("analyse loop --model targets", missed))
     return res

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .results import BenchContext, ExperimentResult, Table
+from .results import BenchContext, ExperimentResult, Table, targets_note
 from .runner import Task, map_tasks
 
 __all__ = ["report_timing", "report", "QUICK_TARGET_S", "FULL_TARGET_S"]
@@ -99,7 +99,5 @@ def report(ctx: BenchContext) -> ExperimentResult:
         data=data,
     )
     missed = [r["report"] for r in rows if r["target"] != "met"]
-    res.notes.append(
-        "report --model speed targets: " + ("all met." if not missed else f"NOT met: {', '.join(missed)}.")
-    )
+    res.notes.append(targets_note("report --model speed targets", missed))
     return res

@@ -11,7 +11,16 @@ from typing import Any
 import numpy as np
 from scipy.stats import wilcoxon
 
-__all__ = ["Table", "ExperimentResult", "BenchContext", "mean_std", "wilcoxon_p", "fmt", "fmt_pm"]
+__all__ = [
+    "Table",
+    "ExperimentResult",
+    "BenchContext",
+    "mean_std",
+    "wilcoxon_p",
+    "fmt",
+    "fmt_pm",
+    "targets_note",
+]
 
 
 @dataclass
@@ -235,3 +244,21 @@ def fmt_pm(mean: float | None, std: float, digits: int = 3) -> str:
     if mean is None or not math.isfinite(mean):
         return "n/a"
     return f"{fmt(mean, digits)} ± {fmt(std, 2)}"
+
+
+def targets_note(what: str, missed: list[str]) -> str:
+    """The note of a benchmark that checks targets: all met, or the cases that missed them.
+
+    Parameters
+    ----------
+    what : str
+        The targets (``"sampled-data targets"``).
+    missed : list of str
+        The cases that did not meet them.
+
+    Returns
+    -------
+    str
+        ``"<what>: all met."`` or ``"<what>: NOT met for a, b."``.
+    """
+    return f"{what}: " + ("all met." if not missed else f"NOT met for {', '.join(missed)}.")
