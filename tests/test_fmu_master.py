@@ -473,3 +473,21 @@ def test_check_divergence_box_spans_the_run_from_a_late_start():
     states[-1, 0] = 10.0
     with pytest.raises(DivergenceError, match=r"position 9 m away from the reference \(bound 6 m\)"):
         check_divergence(loop, t, states, loop.p0)
+
+
+def test_a_centre_of_mass_offset_the_fmu_would_ignore_is_refused():
+    """The master does not set com_offset on the plant FMU: a loop with d ≠ 0 would be
+    co-simulated against a plant with d = 0 without a word; it is refused before any FMU
+    is opened (the path need not exist)."""
+    import dataclasses
+
+    from dmeda_ctrl.config import Config
+    from dmeda_ctrl.errors import FMUInputError
+    from dmeda_ctrl.fmu.export import build_closed_loop
+    from dmeda_ctrl.fmu.master import cosimulate
+
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, com_offset=0.05))
+    loop = build_closed_loop("line", cfg)
+    with pytest.raises(FMUInputError, match=r"com_offset = 0.05: the master does not set it"):
+        cosimulate("no-such-plant.fmu", loop, duration=0.1, step=0.01)

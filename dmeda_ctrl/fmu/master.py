@@ -59,7 +59,8 @@ _TORQUES = PLANT_INPUTS.names
 _W = PLANT_DISTURBANCES.names
 #: Plant parameters the master leaves at the FMU's own values: the centre-of-mass offset,
 #: which joined the plant's parameters after the master's name set was fixed (so a mapping
-#: cannot name it and the FMU keeps the value it was exported with).
+#: cannot name it and the FMU keeps the value it was exported with); a loop with a non-zero
+#: value is refused rather than co-simulated against a plant that ignores it.
 _NOT_SET = ("com_offset",)
 _PARAMS = tuple(n for n in PLANT_PARAMETERS.names if n not in _NOT_SET)
 #: Names the master knows: plant outputs, torque inputs, disturbance inputs, parameters.
@@ -399,6 +400,14 @@ def _inputs(
     p = loop.p0 if p is None else np.asarray(p, dtype=float).ravel()
     if x0.size != loop.n_states or p.size != loop.p0.size:
         raise ModelError(f"x0 needs {loop.n_states} and p {loop.p0.size} values")
+    names = list(loop.parameters.names)
+    for name in _NOT_SET:  # the FMU keeps its own value: a different one would go unseen
+        if name in names and p[names.index(name)] != 0.0:
+            raise FMUInputError(
+                f"{name} = {p[names.index(name)]:g}: the master does not set it on the plant FMU "
+                "(the exported plant has the centre of mass on the axle); co-simulate with "
+                f"{name} = 0 or compare with the native simulation"
+            )
     return duration, step, loop, x0, p
 
 
