@@ -177,42 +177,20 @@ def _linear_run(A: np.ndarray, b: np.ndarray, dt: float, steps: int) -> np.ndarr
 def _disturbed(loop: Any) -> ca.Function:
     """``disturbed(x, u, d, p) -> xdot``: the loop with ``d`` added to the plant's control input(s).
 
-    An ADRC loop (``plant``, ``control``, ``eso``) gets ``d`` on the plant only: the ESO
-    sees the controller's ``u_c`` and must estimate ``d`` (a load disturbance). Any other
-    loop gets it through ``cut``: ``cut(x, u_c + d, u, p)``.
+    Through ``cut``: ``cut(x, u_c + d, u, p)`` — the plant gets ``u_c + d`` while the
+    controller, its ESO included, keeps its own ``u_c``, so an ADRC loop must estimate ``d``
+    (a load disturbance).
     """
     x, u, p = loop.states.sym(), loop.inputs.sym(), loop.parameters.sym()
     n = loop.cut.numel_in(1)
     d = ca.SX.sym("d", n)
-    if all(hasattr(loop, a) for a in ("plant", "control", "eso", "control_input")) and n == 1:
-        plant = loop.states.group("plant")
-        xp, z = loop.states.part(x, "plant"), loop.states.part(x, "eso")
-        applied = loop.control(x, u, p)
-        u_c = loop.outputs(x, u, p)[1]
-        e = ca.DM.zeros(applied.numel())
-        e[_control_entry(loop)] = 1.0
-        xdot = ca.vertcat(
-            loop.plant(xp, applied + e * d, p), loop.eso.function(z, xp[plant.index(loop.output)], u_c)
-        )
-    else:
-        up = ca.SX.sym("u_p", n)
-        u_c = loop.cut(x, up, u, p)[1]
-        if ca.depends_on(u_c, up):
-            raise AnalysisError("the controller output depends directly on the cut input; cannot cut there")
-        u_c = ca.substitute(u_c, up, ca.SX.zeros(n))
-        xdot = loop.cut(x, u_c + d, u, p)[0]
+    up = ca.SX.sym("u_p", n)
+    u_c = loop.cut(x, up, u, p)[1]
+    if ca.depends_on(u_c, up):
+        raise AnalysisError("the controller output depends directly on the cut input; cannot cut there")
+    u_c = ca.substitute(u_c, up, ca.SX.zeros(n))
+    xdot = loop.cut(x, u_c + d, u, p)[0]
     return ca.Function("disturbed", [x, u, d, p], [xdot], ["x", "u", "d", "p"], ["xdot"])
-
-
-def _control_entry(loop: Any) -> int:
-    """Index of the controlled entry in ``loop.control``'s plant-input vector."""
-    x, u, p = loop.states.sym(), loop.inputs.sym(), loop.parameters.sym()
-    applied = loop.control(x, u, p)
-    z = loop.states.part(x, "eso")
-    hits = [i for i in range(applied.numel()) if ca.depends_on(applied[i], z)]
-    if len(hits) != 1:
-        raise AnalysisError("cannot find the controlled plant input of the ADRC loop")
-    return hits[0]
 
 
 def _rate(disturbed: ca.Function) -> ca.Function:

@@ -10,7 +10,7 @@ from typing import Any
 from . import paper_values as pv
 from .exp_paths import fig8, planning, table2_planning
 from .results import BenchContext, ExperimentResult, Table, fmt
-from .runner import Task, map_tasks
+from .runner import call_task
 
 __all__ = ["table1", "fig7", "fig8", "table2_planning", "speed", "planning", "fmu"]
 
@@ -24,11 +24,7 @@ def _workers(ctx: BenchContext) -> int:
 
 def _call(ctx: BenchContext, function: str, description: str, **kwargs: Any) -> Any:
     """One task through the executor (dask runs it remotely; process pools pass workers on)."""
-    return map_tasks(
-        ctx.executor if ctx.executor is not None and ctx.executor.kind == "dask" else None,
-        [Task(function, kwargs)],
-        description,
-    )[0]
+    return call_task(ctx.executor, function, description, **kwargs)
 
 
 # --------------------------------------------------------------------------- Table 1 / Fig. 7

@@ -19,7 +19,7 @@ import time
 from typing import Any
 
 from .results import BenchContext, ExperimentResult, Table, targets_note
-from .runner import Task, map_tasks
+from .runner import call_task
 
 __all__ = [
     "sampling_targets",
@@ -125,9 +125,9 @@ def sampling(ctx: BenchContext) -> ExperimentResult:
     -------
     ExperimentResult
     """
-    remote = ctx.executor if ctx.executor is not None and ctx.executor.kind == "dask" else None
-    task = Task("dmeda_ctrl.bench.exp_sampling:sampling_targets", {"quick": ctx.quick})
-    data = map_tasks(remote, [task], "sampling")[0]
+    data = call_task(
+        ctx.executor, "dmeda_ctrl.bench.exp_sampling:sampling_targets", "sampling", quick=ctx.quick
+    )
     rows, timing = [], []
     for name, c in data["cases"].items():
         rows.append(

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from .results import BenchContext, ExperimentResult, Table, targets_note
-from .runner import Task, map_tasks
+from .runner import call_task
 
 __all__ = ["model_loop_targets", "model", "POLE_MARGIN_RTOL", "FD_RTOL"]
 
@@ -132,9 +132,7 @@ def model(ctx: BenchContext) -> ExperimentResult:
     -------
     ExperimentResult
     """
-    remote = ctx.executor if ctx.executor is not None and ctx.executor.kind == "dask" else None
-    task = Task("dmeda_ctrl.bench.model_loop:model_loop_targets", {"quick": ctx.quick})
-    data = map_tasks(remote, [task], "model")[0]
+    data = call_task(ctx.executor, "dmeda_ctrl.bench.model_loop:model_loop_targets", "model", quick=ctx.quick)
     rows, timing = [], []
     for name, case in data["cases"].items():
         ok = case["poles_rel_diff"] <= POLE_MARGIN_RTOL and case["margins_rel_diff"] <= POLE_MARGIN_RTOL

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from .results import BenchContext, ExperimentResult, Table, targets_note
-from .runner import Task, map_tasks
+from .runner import call_task
 
 __all__ = ["report_timing", "report", "QUICK_TARGET_S", "FULL_TARGET_S"]
 
@@ -71,9 +71,7 @@ def report(ctx: BenchContext) -> ExperimentResult:
     -------
     ExperimentResult
     """
-    remote = ctx.executor if ctx.executor is not None and ctx.executor.kind == "dask" else None
-    task = Task("dmeda_ctrl.bench.model_report:report_timing", {"quick": ctx.quick})
-    data = map_tasks(remote, [task], "report")[0]
+    data = call_task(ctx.executor, "dmeda_ctrl.bench.model_report:report_timing", "report", quick=ctx.quick)
     rows = [
         {
             "report": f"report --model cartpole{' --quick' if mode == 'quick' else ''}",

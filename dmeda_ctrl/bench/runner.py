@@ -35,6 +35,7 @@ except ModuleNotFoundError:  # the core install: no progress bars (pip install '
 
 __all__ = [
     "Task",
+    "call_task",
     "task_seeds",
     "Executor",
     "executor",
@@ -315,3 +316,28 @@ def map_tasks(ex: Executor | None, tasks: Sequence[Task], description: str = "")
         One result per task, in task order.
     """
     return (ex or Executor("serial")).map(tasks, description)
+
+
+def call_task(ex: Executor | None, function: str, description: str = "", **kwargs: Any) -> Any:
+    """One task ``function(**kwargs)``: on the cluster under a dask executor, else here.
+
+    A single task gains nothing from a local process pool, so only dask runs it remotely.
+
+    Parameters
+    ----------
+    ex : Executor or None
+        The bench's executor.
+    function : str
+        ``"module:function"`` of the task.
+    description : str
+        Label of the progress bar.
+    **kwargs
+        The task's keyword arguments.
+
+    Returns
+    -------
+    Any
+        The task's result.
+    """
+    remote = ex if ex is not None and ex.kind == "dask" else None
+    return map_tasks(remote, [Task(function, kwargs)], description)[0]
