@@ -67,10 +67,10 @@ class SampledLoop:
         T [s].
     Phi, Gamma, Cp : ndarray
         ZOH plant (nx×nx, nx×1) and its output row (1×nx).
-    Ac, By, G, Cc, Dy : ndarray
-        The controller: ``s+ = Ac s + By y + G u_p``, ``u_c = Cc s + Dy y`` (the set-point
-        held at its operating value); ``G`` is zero — the observer is fed the controller's own
-        command, not the signal at the break.
+    Ac, By, Cc, Dy : ndarray
+        The controller: ``s+ = Ac s + By y``, ``u_c = Cc s + Dy y`` (the set-point held at its
+        operating value; the observer is fed the controller's own command, not the signal at
+        the break, so the controller has no input from ``u_p``).
     Ap, Bp : ndarray
         The continuous plant (for comparisons).
     state_names : tuple of str
@@ -85,7 +85,6 @@ class SampledLoop:
     Cp: np.ndarray
     Ac: np.ndarray
     By: np.ndarray
-    G: np.ndarray
     Cc: np.ndarray
     Dy: np.ndarray
     Ap: np.ndarray
@@ -102,7 +101,7 @@ class SampledLoop:
         """
         nx, ns = self.Phi.shape[0], self.Ac.shape[0]
         A = np.block([[self.Phi, np.zeros((nx, ns))], [self.By @ self.Cp, self.Ac]])
-        B = np.vstack([self.Gamma, self.G])
+        B = np.vstack([self.Gamma, np.zeros((ns, 1))])
         C = -np.hstack([self.Dy @ self.Cp, self.Cc])
         return A, B, C
 
@@ -117,7 +116,7 @@ class SampledLoop:
         return A - B @ C
 
     def response(self, omega: Any) -> np.ndarray:
-        """``L(e^(jωT))`` from the blocks: ``−(C_y(z) P(z) + C_u(z))`` (no python-control).
+        """``L(e^(jωT))`` from the blocks: ``−C_y(z) P(z)`` (no python-control).
 
         Parameters
         ----------
@@ -133,11 +132,9 @@ class SampledLoop:
         nx, ns = self.Phi.shape[0], self.Ac.shape[0]
         xp = np.linalg.solve(z * np.eye(nx) - self.Phi, np.broadcast_to(self.Gamma + 0j, (w.size, nx, 1)))
         P = (self.Cp[None] @ xp)[:, 0, 0]
-        rhs = np.concatenate([self.By, self.G], axis=1) + 0j
-        xs = np.linalg.solve(z * np.eye(ns) - self.Ac, np.broadcast_to(rhs, (w.size, ns, 2)))
-        cy = (self.Cc[None] @ xs[:, :, :1])[:, 0, 0] + self.Dy[0, 0]
-        cu = (self.Cc[None] @ xs[:, :, 1:])[:, 0, 0]
-        return -(cy * P + cu)
+        xs = np.linalg.solve(z * np.eye(ns) - self.Ac, np.broadcast_to(self.By + 0j, (w.size, ns, 1)))
+        cy = (self.Cc[None] @ xs)[:, 0, 0] + self.Dy[0, 0]
+        return -(cy * P)
 
 
 def _plant(ml: ModelLoop) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -196,17 +193,14 @@ def sampled_loop(
     A, B, C, D = ctrl.state_space()
     # the observer is part of the controller: it keeps its own command u_out = C s + D w (as
     # in the continuous cut); the signal at the break reaches the plant only
-    G = np.zeros((A.shape[0], 1))
-    Ab, Bb = A, B
     names = (*ml.loop.states.group("plant").names, *ctrl.states.names)
     return SampledLoop(
         period=ctrl.period,
         Phi=Phi,
         Gamma=Gamma,
         Cp=Cp,
-        Ac=Ab,
-        By=Bb[:, :1],
-        G=G,
+        Ac=A,
+        By=B[:, :1],
         Cc=C,
         Dy=D[:, :1],
         Ap=Ap,

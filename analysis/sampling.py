@@ -145,16 +145,14 @@ def continuous_blocks(ml: ModelLoop, sl: SampledLoop) -> ContinuousBlocks:
 
 
 def _controller_only(sl: SampledLoop, cont: ContinuousBlocks, omega: np.ndarray) -> np.ndarray:
-    """The discrete controller on the continuous plant, no hold: ``−(C_y(z) P(jω) + C_u(z))``."""
+    """The discrete controller on the continuous plant, no hold: ``−C_y(z) P(jω)``."""
     w = np.asarray(omega, dtype=float).ravel()
     P = (cont.Cp[None] @ cont.plant_state(w))[:, 0, 0]
     z = np.exp(1j * w * sl.period)[:, None, None]
     ns = sl.Ac.shape[0]
-    rhs = np.concatenate([sl.By, sl.G], axis=1) + 0j
-    xs = np.linalg.solve(z * np.eye(ns) - sl.Ac, np.broadcast_to(rhs, (w.size, ns, 2)))
-    cy = (sl.Cc[None] @ xs[:, :, :1])[:, 0, 0] + sl.Dy[0, 0]
-    cu = (sl.Cc[None] @ xs[:, :, 1:])[:, 0, 0]
-    return -(cy * P + cu)
+    xs = np.linalg.solve(z * np.eye(ns) - sl.Ac, np.broadcast_to(sl.By + 0j, (w.size, ns, 1)))
+    cy = (sl.Cc[None] @ xs)[:, 0, 0] + sl.Dy[0, 0]
+    return -(cy * P)
 
 
 def phase_loss_terms(
