@@ -4,7 +4,7 @@ Modules
 -------
 linearisation  exact CasADi linearisation of named Functions -> control.StateSpace
 error_models   tracking-error LTI models (kinematic loop; full loop with velocity dynamics + ESO)
-stability      eigenvalues, damping, time scales, Lyapunov certificate
+stability_analysis  eigenvalues, damping, time scales, Lyapunov certificate
 loops          velocity loops broken at the plant input: margins, S, T, peaks, bandwidths
 model_loop     any closed loop (``--model``) at its operating point: poles, verdict, margins
 observer       ESO gain study (closed forms + python-control), recommendation
@@ -21,9 +21,7 @@ robustness     Monte Carlo robustness studies and worst-case search (``dmeda swe
 The most used functions are importable from here (loaded lazily, so importing
 ``dmeda_ctrl.bench`` does not pull in python-control), among them
 ``dmeda_ctrl.analysis.linearise(ode, x0, u0, p0)`` (any model -> named
-``control.StateSpace``), ``stability_margins`` and ``StabilityResult``. ``stability`` is
-also a module name: import that function from its module
-(``from dmeda_ctrl.analysis.stability import stability``).
+``control.StateSpace``), ``stability``, ``stability_margins`` and ``StabilityResult``.
 """
 
 from __future__ import annotations
@@ -37,10 +35,11 @@ _EXPORTS = {
     "LinearisationResult": "linearisation",
     "kinematic_error_model": "error_models",
     "tracking_error_model": "error_models",
-    "StabilityResult": "stability",
-    "stability_margins": "stability",
-    "MarginResult": "stability",
-    "lyapunov_check": "stability",
+    "StabilityResult": "stability_analysis",
+    "stability_margins": "stability_analysis",
+    "MarginResult": "stability_analysis",
+    "lyapunov_check": "stability_analysis",
+    "stability": "stability_analysis",
     "loop_analysis": "loops",
     "LoopAnalysis": "loops",
     "analyse_model_loop": "model_loop",

@@ -17,7 +17,7 @@ mean ± 3 std, within the truncation).  Malformed specifications raise one-line
 :class:`~dmeda_ctrl.errors.ConfigError` s with "did you mean".
 
 A parameter may have physical bounds (the ``minimum``/``maximum`` of its
-:class:`~dmeda_ctrl.layout.Signal`, the ones configurations are checked against: a mass
+:class:`~dmeda_ctrl.layouts.Signal`, the ones configurations are checked against: a mass
 is positive, a friction level non-negative).  :meth:`Distribution.bounded` refuses a
 distribution whose support leaves them.  A normal's support is its reach, mean ±
 :data:`NORMAL_REACH` std (the quantiles the designs use, ``u`` in [1e-12, 1 − 1e-12]):

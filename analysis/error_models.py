@@ -232,7 +232,7 @@ def tracking_error_loop(
 
     The ESO is fed the nominal control acceleration M̄⁻¹B̄τ of the commanded torque and
     the measured velocities; the velocity controller gets V̇_c from the exact kinematic
-    rate (as in the closed loop of :mod:`dmeda_ctrl.models.closed_loop`). With
+    rate (as in the closed loop of :mod:`dmeda_ctrl.models.tracking_loop`). With
     ``outer_loop=False`` the kinematic law is replaced by the constant command
     V_c = (v_r, ω_r) (the velocity loops alone; the error states then only integrate). Actuator
     delay, saturation and measurement noise are off (they are not smooth/LTI).

@@ -186,7 +186,7 @@ def bode_figure(
         Figure title.
     margins : mapping, optional
         ``label -> {"gain_crossover_rad_s", "phase_margin_deg"}`` or ``label ->``
-        :class:`~.stability.MarginResult` (what :func:`~.stability.stability_margins`
+        :class:`~.stability_analysis.MarginResult` (what :func:`~.stability_analysis.stability_margins`
         returns) or :class:`~.loops.ChannelLoop`: marks the gain crossover and the phase margin.
 
     Returns
@@ -263,7 +263,7 @@ def nyquist_figure(
     See Also
     --------
     bode_figure : The same loop as magnitude and phase.
-    dmeda_ctrl.analysis.stability.stability_margins : The margins read off this plot.
+    dmeda_ctrl.analysis.stability_analysis.stability_margins : The margins read off this plot.
     """
     fig, axes = _new((6.5, 6.0))
     ax = axes[0, 0]

@@ -11,7 +11,7 @@ Two entry points:
   the linear model's inputs, every other input is held at the operating point; returns a
   :class:`LinearisationResult` (A, B, C, D, the point, the residual ``f``).
 
-Signal names come from the model's :class:`~dmeda_ctrl.layout.Layout` objects when a model
+Signal names come from the model's :class:`~dmeda_ctrl.layouts.Layout` objects when a model
 object (the plant, a closed loop, a mechanical model — anything with ``states``/``inputs``/
 ``parameters`` layouts and an ``f`` Function or ``ode()``) is passed instead of a bare
 Function; explicit names override them. The Jacobians come from CasADi's algorithmic
@@ -38,7 +38,7 @@ import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.errors import AnalysisError
-from dmeda_ctrl.layout import Layout
+from dmeda_ctrl.layouts import Layout
 
 __all__ = [
     "LinearisationResult",
@@ -555,8 +555,8 @@ def linearise(
     --------
     linearise_function : The Jacobians of any Function, with their operating point.
     finite_difference_jacobians : The independent numerical cross-check.
-    dmeda_ctrl.analysis.stability.stability : Eigenvalues of the result.
-    dmeda_ctrl.analysis.stability.stability_margins : Margins of a loop transfer function.
+    dmeda_ctrl.analysis.stability_analysis.stability : Eigenvalues of the result.
+    dmeda_ctrl.analysis.stability_analysis.stability_margins : Margins of a loop transfer function.
 
     Examples
     --------

@@ -46,7 +46,7 @@ from .linearisation import linearise_function
 from .model_loop import loop_linearisation
 from .observer import analyse_observer
 from .square_wave import SquareWaveSpec
-from .stability import stability
+from .stability_analysis import stability
 
 __all__ = [
     "LoopObserverCriteria",

@@ -31,7 +31,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from dmeda_ctrl.errors import AnalysisError
-from dmeda_ctrl.layout import Layout
+from dmeda_ctrl.layouts import Layout
 from dmeda_ctrl.models.entry import ModelLoop
 
 from . import frequency as fq

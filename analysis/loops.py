@@ -33,7 +33,7 @@ from dmeda_ctrl.errors import AnalysisError
 from .error_models import tracking_error_loop
 from .frequency import evaluate
 from .linearisation import linearise_function
-from .stability import StabilityResult, delay_margin, finite_gain_margin, gain_margin_json, stability
+from .stability_analysis import StabilityResult, delay_margin, finite_gain_margin, gain_margin_json, stability
 
 __all__ = [
     "ChannelLoop",
@@ -167,7 +167,7 @@ class ChannelLoop:
         Loop transfer function, sensitivity 1/(1+L), complementary sensitivity L/(1+L).
     gain_margin : float
         Gain margin (factor; inf if the phase never crosses −180° above 1e-3 rad/s or the
-        margin exceeds :data:`~.stability.GAIN_MARGIN_INFINITE`; ``null`` in JSON). A
+        margin exceeds :data:`~.stability_analysis.GAIN_MARGIN_INFINITE`; ``null`` in JSON). A
         value below 1 is a gain-*reduction* margin (conditionally stable loop: lowering
         the gain by that factor destabilises it).
     phase_margin_deg : float
@@ -467,7 +467,7 @@ def loop_analysis(
 
     See Also
     --------
-    dmeda_ctrl.analysis.stability.stability_margins : The margins of one loop.
+    dmeda_ctrl.analysis.stability_analysis.stability_margins : The margins of one loop.
     dmeda_ctrl.analysis.observer.analyse_observer : The observer alone.
 
     Examples

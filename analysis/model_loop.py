@@ -5,7 +5,7 @@ with ``f``, ``cut``, ``outputs`` and layouts, at an equilibrium) and computes
 
 * the exact linearisation (:func:`~.linearisation.linearise_function`): named A, B, C, D
   of ``ẋ = f(x, u, p)``, ``y = outputs(x, u, p)``;
-* the closed-loop poles and damping (:func:`~.stability.stability`) and the verdict with
+* the closed-loop poles and damping (:func:`~.stability_analysis.stability`) and the verdict with
   its reason (:func:`stability_reason`): the least stable pole and the state its
   eigenvector lives on — an uncontrolled integrator reads
   ``marginally stable: pole 0 from theta (not fed back)``;
@@ -27,7 +27,7 @@ from dmeda_ctrl.models.entry import ModelLoop
 
 from .linearisation import LinearisationResult, linearise_function
 from .loops import ChannelLoop, channel_loop
-from .stability import StabilityResult, stability, stability_reason
+from .stability_analysis import StabilityResult, stability, stability_reason
 
 __all__ = ["ModelLoopAnalysis", "analyse_model_loop", "stability_reason", "loop_linearisation"]
 

@@ -625,7 +625,7 @@ def recommend_bandwidth(
     observer_sweep : The numbers over a range of bandwidths.
     """
     from .error_models import straight_line_kinematic_poles, tracking_error_model
-    from .stability import stability
+    from .stability_analysis import stability
 
     config = config or default_config()
     spec = square_wave or SquareWaveSpec()

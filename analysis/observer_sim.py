@@ -4,7 +4,7 @@ The Fig. 10 test (:ref:`model-experiments`): straight-line tracking with the pap
 constant disturbance plus an added ±10 m/s² square wave (period 100 s) on the v channel,
 300 s; the error is |z2 − x_t| on the v channel, its maximum taken outside a 2 s window
 after each edge.
-This runs the toolbox's closed loop (:mod:`dmeda_ctrl.models.closed_loop`) with the
+This runs the toolbox's closed loop (:mod:`dmeda_ctrl.models.tracking_loop`) with the
 linear or the ``fal`` ESO, so it covers what the linear study cannot: friction, the
 coupling through the heading, and the ``fal`` nonlinearity.
 """
@@ -19,8 +19,8 @@ import numpy as np
 
 from dmeda_ctrl.config import Config, ESOGains, default_config
 from dmeda_ctrl.errors import AnalysisError
-from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
-from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.models.simulation import simulate
+from dmeda_ctrl.models.tracking_loop import ClosedLoopOptions, closed_loop
 
 from .observer import SquareWaveError
 
@@ -50,7 +50,7 @@ def simulated_square_wave_error(
     config : Config, optional
         Robot and controller configuration.
     duration, dt, method
-        Simulation settings (:func:`dmeda_ctrl.models.simulate.simulate`).
+        Simulation settings (:func:`dmeda_ctrl.models.simulation.simulate`).
 
     Returns
     -------

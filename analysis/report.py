@@ -31,7 +31,7 @@ from .report_html import ReportData, ReportResult, write_html_report
 from .report_html import fmt as _fmt
 from .report_html import pole_text as _pole_text
 from .report_observer import observer_section
-from .stability import stability
+from .stability_analysis import stability
 
 __all__ = ["ReportData", "ReportResult", "build_report_data", "write_report", "eso_choice"]
 

@@ -33,7 +33,7 @@ from .report_html import ReportData
 from .report_html import fmt as _fmt
 from .report_html import pole_text as _pole_text
 from .report_html import small as _small
-from .stability import stability
+from .stability_analysis import stability
 
 __all__ = ["observer_section"]
 

@@ -1,7 +1,7 @@
 """Robustness of a tracking design to parameter uncertainty: Monte Carlo and worst case.
 
 A study varies closed-loop parameters by name (the ``parameters`` layout of
-:class:`~dmeda_ctrl.models.closed_loop.ClosedLoop`: plant ``mass``, ``inertia``,
+:class:`~dmeda_ctrl.models.tracking_loop.ClosedLoop`: plant ``mass``, ``inertia``,
 ``friction_theta``, ``disturbance_x``, …, and the gains) with one distribution each::
 
     mass=normal(20,2)             mean 20, standard deviation 2
@@ -45,8 +45,8 @@ from dmeda_ctrl.config import Config, default_config
 from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.models.batch import METRIC_NAMES, BatchResult, simulate_batch
-from dmeda_ctrl.models.closed_loop import ClosedLoop, ClosedLoopOptions, closed_loop
 from dmeda_ctrl.models.reference import Reference, reference_from_spec
+from dmeda_ctrl.models.tracking_loop import ClosedLoop, ClosedLoopOptions, closed_loop
 from dmeda_ctrl.optim import minimize
 from dmeda_ctrl.options import require_int, require_positive
 from dmeda_ctrl.rng import make_rng

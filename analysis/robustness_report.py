@@ -25,7 +25,7 @@ from matplotlib.figure import Figure
 
 from dmeda_ctrl.errors import DivergenceError
 from dmeda_ctrl.io import atomic_path, atomic_write_bytes, atomic_write_text, dumps_json
-from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.models.simulation import simulate
 
 from .model_sweep import ModelLoopSpec
 from .robustness import LoopRecipe, LoopSpec, RobustnessResult

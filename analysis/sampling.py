@@ -266,7 +266,7 @@ class SamplingRow:
         -------
         dict
         """
-        from .stability import gain_margin_json
+        from .stability_analysis import gain_margin_json
 
         return {
             "method": self.method,

@@ -3,18 +3,34 @@
 Keeps ``import dmeda_ctrl.models`` (and friends) cheap — CasADi, numba and python-control
 load only when a name that needs them is used.  :func:`moved_names` keeps the old import
 path of a name that moved to another module working for one release, with a
-:class:`DeprecationWarning` naming the new one.
+:class:`DeprecationWarning` naming the new one; :class:`MovedModuleFinder` (installed on
+import) does the same for the renamed modules of :data:`MOVED_MODULES`.
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.abc
+import importlib.machinery
 import sys
+import types
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-__all__ = ["lazy_exports", "moved_names"]
+__all__ = ["lazy_exports", "moved_names", "MovedModuleFinder", "MOVED_MODULES"]
+
+#: Renamed modules, old dotted name -> new: the old name is a one-release redirect
+#: (:class:`MovedModuleFinder`, listed under "Deprecated" in CHANGELOG.md) and has no file.
+#: They were named like the function they hold, so that function could not be a lazy export
+#: of its package.
+MOVED_MODULES: dict[str, str] = {
+    "dmeda_ctrl.models.closed_loop": "dmeda_ctrl.models.tracking_loop",
+    "dmeda_ctrl.models.simulate": "dmeda_ctrl.models.simulation",
+    "dmeda_ctrl.analysis.stability": "dmeda_ctrl.analysis.stability_analysis",
+    "dmeda_ctrl.layout": "dmeda_ctrl.layouts",
+    "dmeda_ctrl.termination": "dmeda_ctrl.terminations",
+}
 
 
 def lazy_exports(
@@ -84,3 +100,57 @@ def moved_names(module: str, targets: Mapping[str, str]) -> Callable[[str], Any]
         return getattr(importlib.import_module(new), name)
 
     return __getattr__
+
+
+class MovedModuleFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """Import hook: an old name of :data:`MOVED_MODULES` imports its new module, with a warning.
+
+    Last on ``sys.meta_path`` (from the first ``import dmeda_ctrl``), so it is asked only for
+    names no file provides.  Importing an old name warns with a :class:`DeprecationWarning`
+    naming the new import path (attributed to the importing line, not to the import
+    machinery) and puts the new module in ``sys.modules`` under the old name too: the old path
+    yields the very same objects, public and private.  No file at the old path means the
+    package's lazy export of the function (``dmeda_ctrl.models.simulate``) is not shadowed.
+    """
+
+    def find_spec(
+        self, fullname: str, path: Sequence[str] | None = None, target: types.ModuleType | None = None
+    ) -> importlib.machinery.ModuleSpec | None:
+        """A spec for an old name of :data:`MOVED_MODULES`, None for any other.
+
+        Parameters
+        ----------
+        fullname : str
+            The dotted name being imported.
+        path, target
+            Unused (the meta path finder protocol).
+
+        Returns
+        -------
+        importlib.machinery.ModuleSpec or None
+            Loaded by this finder; None lets the import fail as usual.
+        """
+        if fullname not in MOVED_MODULES:
+            return None
+        return importlib.machinery.ModuleSpec(fullname, self)
+
+    def exec_module(self, module: types.ModuleType) -> None:
+        """Warn, then make ``sys.modules[old]`` the new module (the import returns that).
+
+        Parameters
+        ----------
+        module : module
+            The placeholder the import machinery made for the old name.
+        """
+        old = module.__name__
+        new = MOVED_MODULES[old]
+        warnings.warn(  # stacklevel 2: ``warnings`` skips importlib's frames by itself
+            f"module {old} was renamed {new}; import from there (the old path is removed in the next release)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        sys.modules[old] = importlib.import_module(new)
+
+
+if not any(isinstance(finder, MovedModuleFinder) for finder in sys.meta_path):
+    sys.meta_path.append(MovedModuleFinder())

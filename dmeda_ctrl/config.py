@@ -34,7 +34,7 @@ from typing import Any, ClassVar
 
 from .errors import ConfigError
 from .io import read_text_file
-from .layout import Layout, layout
+from .layouts import Layout, layout
 from .options import (
     as_float_tuple,
     check_unknown,

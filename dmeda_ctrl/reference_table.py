@@ -34,7 +34,7 @@ import numpy as np
 
 from .errors import ReferenceFileError
 from .io import atomic_write_text, dumps_json, read_text_file
-from .layout import layout
+from .layouts import layout
 
 __all__ = [
     "REFERENCE_LAYOUT",

@@ -44,9 +44,9 @@ autodoc_default_options = {"members": True, "show-inheritance": True}
 autodoc_typehints = "signature"
 #: Names some modules import only under ``TYPE_CHECKING`` (import cycles): without an alias
 #: their annotations stay bare strings, which Sphinx resolves by a fuzzy search that finds
-#: every re-export (``SimulationResult`` is also re-exported by ``models.simulate``).
+#: every re-export (``SimulationResult`` is also re-exported by ``models.simulation``).
 autodoc_type_aliases = {
-    "ClosedLoop": "dmeda_ctrl.models.closed_loop.ClosedLoop",
+    "ClosedLoop": "dmeda_ctrl.models.tracking_loop.ClosedLoop",
     "SimulationResult": "dmeda_ctrl.models.results.SimulationResult",
 }
 numpydoc_show_class_members = False

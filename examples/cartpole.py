@@ -14,7 +14,7 @@ typed in), then
    ``χ = s b0 P1 D_P − (Δo P2 − P1 N1) Q`` (``Δo = s³ + β1 s² + β2 s + β3``,
    ``N1 = β1 s² + β2 s + β3``, ``P1 = s² + (β1 + k2) s + k1 + k2 β1 + β2``,
    ``P2 = β1 s + β2 + k2 β1``), and its stability and loop margins (cut at the force) are
-   read with :mod:`dmeda_ctrl.analysis.stability`;
+   read with :mod:`dmeda_ctrl.analysis.stability_analysis`;
 3. a set-point step is simulated with the toolbox's fixed-step RK4 and with
    ``scipy.integrate.solve_ivp`` (DOP853) on the same CasADi Function;
 4. the derived plant is exported as an FMI 3.0 Co-Simulation FMU (validated by FMPy) and
@@ -41,7 +41,7 @@ from scipy.integrate import solve_ivp
 from dmeda_ctrl.analysis import linearise
 from dmeda_ctrl.analysis.frequency import bode_figure, figure_png, pole_map_figure
 from dmeda_ctrl.analysis.linearisation import linearise_function
-from dmeda_ctrl.analysis.stability import stability, stability_margins
+from dmeda_ctrl.analysis.stability_analysis import stability, stability_margins
 from dmeda_ctrl.fmu import System
 from dmeda_ctrl.fmu.blocks import FMUBlock
 from dmeda_ctrl.fmu.export import export_model

@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.fmu import cosimulate, export_plant_fmu
-from dmeda_ctrl.models.closed_loop import closed_loop
-from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.models.simulation import simulate
+from dmeda_ctrl.models.tracking_loop import closed_loop
 
 __all__ = ["main"]
 

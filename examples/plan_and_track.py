@@ -12,10 +12,10 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.config import Config, ESOGains
-from dmeda_ctrl.models.closed_loop import closed_loop
 from dmeda_ctrl.models.plots import save_figure
 from dmeda_ctrl.models.reference import load_reference
-from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.models.simulation import simulate
+from dmeda_ctrl.models.tracking_loop import closed_loop
 from dmeda_ctrl.planners import PlanningProblem, grid_map, planner, save_reference_json, trajectory_from_path
 from dmeda_ctrl.planners.plot import plot_paths
 

@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.io import atomic_write_text, dumps_json
-from dmeda_ctrl.layout import layout
+from dmeda_ctrl.layouts import layout
 from dmeda_ctrl.models.lagrange import LagrangianSystem
 
 __all__ = ["main", "arm_system", "textbook_matrices", "ARM_PARAMETERS"]

@@ -24,8 +24,8 @@ kinematic    Kanayama kinematic controller and its exact time derivative (paper 
 velocity     pluggable velocity-controller interface and registry
 baselines    the paper's baselines PSO-GA-PID, ACO-NN, GA-SMC
 dme_da       DME-DA dynamic (velocity) controller with ESO compensation (paper Eq. 13)
-closed_loop  plant + ESO + controllers assembled into named CasADi Functions
-simulate     compiled fixed-step RK4 and CVODES simulation, SimulationResult
+tracking_loop  plant + ESO + controllers assembled into named CasADi Functions (closed_loop)
+simulation   compiled fixed-step RK4 and CVODES simulation, SimulationResult
 fixed_step   the cached compiled chunk simulator (states and outputs recorded per step)
 monitor      the divergence / validity monitor of every simulation path
 batch        many parameter sets of one closed loop (groups of runs on worker threads)
@@ -39,12 +39,7 @@ benchmark    speed benchmark of the closed-loop simulation
 
 Every public name of these modules is re-exported here and imported lazily on first use
 (so ``import dmeda_ctrl.models`` stays cheap), e.g.
-``from dmeda_ctrl.models import ClosedLoopOptions, circle_reference``.  Two factories share
-their module's name and are therefore *not* re-exported (``dmeda_ctrl.models.closed_loop``
-and ``dmeda_ctrl.models.simulate`` are the modules)::
-
-    from dmeda_ctrl.models.closed_loop import closed_loop
-    from dmeda_ctrl.models.simulate import simulate
+``from dmeda_ctrl.models import ClosedLoopOptions, circle_reference, closed_loop, simulate``.
 """
 
 from __future__ import annotations
@@ -143,15 +138,16 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "nominal_input_matrix",
     ),
     "dme_da": ("DME_DA_PARAMETERS", "DME_DA_PARAM_NAMES", "dme_da_controller", "dme_da_torque"),
-    "closed_loop": (
+    "tracking_loop": (
         "ClosedLoopOptions",
         "ClosedLoop",
+        "closed_loop",
         "KINEMATIC_PARAM_NAMES",
         "ESO_PARAM_NAMES",
         "OUTPUT_NAMES",
         "pade_delay",
     ),
-    "simulate": ("check_run",),
+    "simulation": ("simulate", "check_run"),
     "fixed_step": ("FixedStepSimulator", "fixed_step_simulator", "loop_digest", "clear_cache"),
     "monitor": (
         "MonitorOptions",

@@ -16,7 +16,7 @@ so that, with f estimated exactly, ``y^(ρ) = u0`` and the tracking poles are ``
 
     adrc_loop(x, u, p) -> xdot     x = (plant states, ESO states),  u = (r, other plant inputs)
 
-with :class:`~dmeda_ctrl.layout.Layout` names, so :func:`dmeda_ctrl.analysis.linearise`,
+with :class:`~dmeda_ctrl.layouts.Layout` names, so :func:`dmeda_ctrl.analysis.linearise`,
 the stability/margin analysis and FMU export take it like any model.
 """
 
@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.errors import DivergenceError, ModelError
-from dmeda_ctrl.layout import Layout, layout
+from dmeda_ctrl.layouts import Layout, layout
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import require_finite, require_int, require_positive
 
@@ -354,7 +354,7 @@ def adrc_controller(
     --------
     dmeda_ctrl.models.eso.design_eso : The observer designed here.
     dmeda_ctrl.analysis.linearisation.linearise : Linearise the loop (``linearise(loop)``).
-    dmeda_ctrl.analysis.stability.stability : Eigenvalues of the linearised loop.
+    dmeda_ctrl.analysis.stability_analysis.stability : Eigenvalues of the linearised loop.
 
     Examples
     --------

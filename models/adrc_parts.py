@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.layout import Layout, layout
+from dmeda_ctrl.layouts import Layout, layout
 
 from .adrc import ADRCLoop
 

@@ -31,7 +31,7 @@ centres over (measured velocity, error) plus a bias unit)::
   surface ṡ = 0 this equals x_t).
 
 Gains are closed-loop parameters (tuners pass new values in ``p``); each baseline's gains
-and states are named :class:`~dmeda_ctrl.layout.Layout` s (:data:`PID_PARAMETERS`, ...), and
+and states are named :class:`~dmeda_ctrl.layouts.Layout` s (:data:`PID_PARAMETERS`, ...), and
 the laws address them by name.  The factories use the
 tuned gains stored in ``models/data/tuned_gains.json`` (written by
 ``python -m dmeda_ctrl.bench.tuning``) when present, else the untuned starting points
@@ -54,13 +54,13 @@ import numpy as np
 from dmeda_ctrl.config import Config, default_config
 from dmeda_ctrl.errors import ModelError
 from dmeda_ctrl.io import read_text_file
-from dmeda_ctrl.layout import Layout, layout
+from dmeda_ctrl.layouts import Layout, layout
 
 from .velocity import VelocityControllerModel, nominal_input_matrix, velocity_controller_model
 
 if TYPE_CHECKING:
-    from .closed_loop import ClosedLoop
     from .results import SimulationResult
+    from .tracking_loop import ClosedLoop
 
 __all__ = [
     "BASELINE_NAMES",
@@ -466,7 +466,7 @@ def baseline_controller(
     Returns
     -------
     VelocityControllerModel
-        The velocity controller, ready for :func:`~.closed_loop.closed_loop`.
+        The velocity controller, ready for :func:`~.tracking_loop.closed_loop`.
 
     Raises
     ------
@@ -493,7 +493,7 @@ def _registry_factory(name: str, label: str) -> Callable[[Config], VelocityContr
     Returns
     -------
     VelocityControllerModel
-        The velocity controller, ready for :func:`~.closed_loop.closed_loop`.
+        The velocity controller, ready for :func:`~.tracking_loop.closed_loop`.
     """
     return factory
 

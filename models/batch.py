@@ -1,9 +1,9 @@
 """Many runs of one closed loop with different parameters, on worker threads.
 
-:func:`simulate_batch` integrates N parameter sets of one :class:`~.closed_loop.ClosedLoop`
+:func:`simulate_batch` integrates N parameter sets of one :class:`~.tracking_loop.ClosedLoop`
 (an ``N × n_p`` array, or a sequence of ``{name: value}`` mappings by the loop's
 ``parameters`` layout) with the same compiled fixed-step chunk as
-:func:`~.simulate.simulate`, mapped over groups of runs (``Function.map(…, "serial")``: the
+:func:`~.simulation.simulate`, mapped over groups of runs (``Function.map(…, "serial")``: the
 runs of a group share each call).  ``threads`` worker threads take the groups from a common
 queue, each with its own buffers: the compiled chunk runs without the GIL (CasADi's
 ``Function.buffer`` evaluation releases it), so one worker integrates while another feeds
@@ -14,7 +14,7 @@ Memory stays bounded: a group holds
 one chunk of samples per run, every run keeps only its streaming metrics
 (:class:`~.metrics.MetricsAccumulator`), its divergence monitor and, if asked, a
 decimated trace of a few signals.  The states are bitwise those of single runs (same
-compiled code), the metrics equal :func:`~.simulate.simulate`'s up to summation rounding.
+compiled code), the metrics equal :func:`~.simulation.simulate`'s up to summation rounding.
 
 A run that diverges (:mod:`.monitor`) is marked ``diverged`` with its reason and time; its
 metrics are NaN and the other runs go on.
@@ -37,11 +37,11 @@ from dmeda_ctrl.limits import check_limit, limit_value
 from dmeda_ctrl.options import require_int
 from dmeda_ctrl.rng import make_rng
 
-from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
 from .fixed_step import FixedStepSimulator, fixed_step_simulator, initial_state
 from .metrics import MetricsAccumulator, TrackingMetrics
 from .monitor import DivergenceMonitor, MonitorOptions, divergence_monitor
-from .simulate import check_run
+from .simulation import check_run
+from .tracking_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
 
 __all__ = ["BatchResult", "simulate_batch", "parameter_matrix", "METRIC_NAMES"]
 
@@ -405,7 +405,7 @@ def simulate_batch(
 
     See Also
     --------
-    dmeda_ctrl.models.simulate.simulate : One run with its full time series.
+    dmeda_ctrl.models.simulation.simulate : One run with its full time series.
     dmeda_ctrl.analysis.robustness.robustness_study : Monte Carlo over parameter distributions.
 
     Examples

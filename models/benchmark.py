@@ -9,7 +9,7 @@ seconds at ``dt`` and times, in one process:
    reference of every ratio; beside it the same integration as a compiled ``mapaccum``
    chunk (the fastest bare integration CasADi builds by itself);
 3. the simulator's recording chunk (states + every output per step, as ``simulate`` runs it);
-4. repeated :func:`~.simulate.simulate` with and without the divergence monitor (the
+4. repeated :func:`~.simulation.simulate` with and without the divergence monitor (the
    simulator is cached: no rebuild), so outputs, metrics and monitor each get their share;
 5. ``dmeda track`` end to end on a long run in a fresh process (start-up included), and
    the start-up alone (a 0.1 s run);
@@ -49,14 +49,14 @@ from dmeda_ctrl.config import Config, ESOGains
 from dmeda_ctrl.errors import ModelError
 
 from .batch import simulate_batch
-from .closed_loop import closed_loop
 from .compiled import compile_function, compile_source
 from .evaluate import call_into
 from .fixed_step import DEFAULT_STEPS_PER_CHUNK, clear_cache, fixed_step_simulator, initial_state, integrate
 from .integrators import rk4_step
 from .native_chunk import DRIVER_DIGEST, NATIVE_FLAGS, ChunkGroup, NativeChunk, chunk_source, load_chunk
 from .reference import circle_reference
-from .simulate import simulate
+from .simulation import simulate
+from .tracking_loop import closed_loop
 
 __all__ = ["speed_benchmark", "numpy_closed_loop_rhs", "PaperLoopConstants"]
 

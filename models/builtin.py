@@ -15,7 +15,7 @@ from typing import Any
 
 import casadi as ca
 
-from dmeda_ctrl.layout import layout
+from dmeda_ctrl.layouts import layout
 
 from .lagrange import LagrangianSystem
 from .user_model import ControllerSpec

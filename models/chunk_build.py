@@ -19,10 +19,10 @@ import casadi as ca
 
 from dmeda_ctrl.errors import CompilerWarning
 
-from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
 from .compiled import compile_cached, compile_source
 from .integrators import rk4_expr, rk4_step
 from .native_chunk import DRIVER_DIGEST, NATIVE_FLAGS, ChunkGroup, NativeChunk, chunk_source, load_chunk
+from .tracking_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
 
 __all__ = [
     "chunks",

@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.layout import Layout, layout
+from dmeda_ctrl.layouts import Layout, layout
 from dmeda_ctrl.options import require_bool, require_finite, require_int, require_positive
 
 from .adrc import ADRCLoop

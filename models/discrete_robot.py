@@ -1,6 +1,6 @@
 """The robot's DME-DA controller as one discrete step (kinematic law + dynamic law + discrete ESO).
 
-:func:`discretise_dme_da` samples the controller of :func:`~.closed_loop.closed_loop` (the
+:func:`discretise_dme_da` samples the controller of :func:`~.tracking_loop.closed_loop` (the
 Kanayama kinematic law, the DME-DA velocity law and the two-channel ESO of
 :mod:`.eso`) at period T::
 
@@ -28,7 +28,7 @@ import numpy as np
 
 from dmeda_ctrl.config import Config, default_config
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.layout import Layout, layout
+from dmeda_ctrl.layouts import Layout, layout
 from dmeda_ctrl.options import require_int, require_positive
 
 from .discrete import DiscreteESO, discretise_eso, observer_advance, observer_estimate

@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.config import Config, DynamicGains, default_config
-from dmeda_ctrl.layout import SymT, layout
+from dmeda_ctrl.layouts import SymT, layout
 
 from .eso import ESO_STATES
 from .velocity import (

@@ -37,7 +37,7 @@ import numpy as np
 
 from dmeda_ctrl.config import Config, RobotParameters, default_config
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.layout import Layout
+from dmeda_ctrl.layouts import Layout
 
 from .adrc import adrc_controller
 from .builtin import BUILTIN_MODELS, BuiltinModel

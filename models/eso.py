@@ -41,7 +41,7 @@ import numpy as np
 
 from dmeda_ctrl.config import ESOGains
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.layout import Layout, layout
+from dmeda_ctrl.layouts import Layout, layout
 from dmeda_ctrl.options import check_unknown, require_finite, require_int, require_positive
 
 __all__ = [

@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from dmeda_ctrl.config import KinematicGains
-from dmeda_ctrl.layout import SymT
+from dmeda_ctrl.layouts import SymT
 from dmeda_ctrl.reference_table import REFERENCE_LAYOUT
 
 __all__ = [

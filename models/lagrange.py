@@ -18,7 +18,7 @@ CasADi SX, and :class:`LagrangianSystem` derives the equations of motion::
 
 :meth:`LagrangianSystem.derive` returns a frozen :class:`MechanicalModel` with all of these
 as SX expressions, named CasADi Functions, state/input/parameter
-:class:`~dmeda_ctrl.layout.Layout` objects, and :meth:`MechanicalModel.ode`::
+:class:`~dmeda_ctrl.layouts.Layout` objects, and :meth:`MechanicalModel.ode`::
 
     casadi.Function('ode', [x, u, p], [xdot], ['x', 'u', 'p'], ['xdot'])
 
@@ -46,7 +46,7 @@ import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.layout import NAME_PATTERN, Layout, Signal, layout
+from dmeda_ctrl.layouts import NAME_PATTERN, Layout, Signal, layout
 
 from .mechanics import STATE_GROUPS, MechanicalModel, christoffel_matrix, kkt_solution, lagrange_terms
 

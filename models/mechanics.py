@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from dmeda_ctrl.layout import Layout
+from dmeda_ctrl.layouts import Layout
 
 __all__ = ["MechanicalModel", "christoffel_matrix", "lagrange_terms", "kkt_solution", "STATE_GROUPS"]
 

@@ -69,10 +69,10 @@ import numpy as np
 from dmeda_ctrl.errors import DivergenceError, ModelError
 from dmeda_ctrl.options import require_int, require_positive
 
-from .closed_loop import ClosedLoop
 from .evaluate import BufferedFunction
 from .plant import PLANT_STATES
 from .step_checks import probe_function, rk4_amplification, round_down, stable_step, unstable_modes
+from .tracking_loop import ClosedLoop
 
 __all__ = [
     "MonitorOptions",

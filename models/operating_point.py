@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.layout import Layout, Signal
+from dmeda_ctrl.layouts import Layout, Signal
 
 from .user_model import NamedModel, set_parameters
 

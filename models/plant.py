@@ -37,7 +37,7 @@ import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.config import ROBOT_PARAMETER_LAYOUT, RobotParameters
-from dmeda_ctrl.layout import Layout, layout
+from dmeda_ctrl.layouts import Layout, layout
 
 __all__ = [
     "PLANT_STATES",
@@ -273,7 +273,7 @@ def plant_model(params: RobotParameters | None = None) -> PlantModel:
 
     See Also
     --------
-    dmeda_ctrl.models.closed_loop.closed_loop : The plant with the tracking controller.
+    dmeda_ctrl.models.tracking_loop.closed_loop : The plant with the tracking controller.
     dmeda_ctrl.fmu.export.export_plant_fmu : The plant as an FMU.
 
     Examples

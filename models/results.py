@@ -21,11 +21,11 @@ import numpy as np
 from dmeda_ctrl.errors import ModelError
 from dmeda_ctrl.io import atomic_path
 
-from .closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
 from .compiled import compile_cached
 from .evaluate import call_into
 from .fixed_step import loop_digest
 from .metrics import MetricsAccumulator, TrackingMetrics
+from .tracking_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
 
 __all__ = [
     "SimulationResult",
@@ -82,7 +82,7 @@ class SimulationResult:
 
     See Also
     --------
-    dmeda_ctrl.models.simulate.simulate : Produces it.
+    dmeda_ctrl.models.simulation.simulate : Produces it.
     dmeda_ctrl.models.metrics.tracking_metrics : The metrics.
 
     Examples
@@ -459,7 +459,7 @@ def record_result(
     times : ndarray (N,)
         Sample times.
     record : dict
-        ``states`` and every output group of :data:`~.closed_loop.CLOSED_LOOP_OUTPUTS`
+        ``states`` and every output group of :data:`~.tracking_loop.CLOSED_LOOP_OUTPUTS`
         (arrays (N, size); :func:`~.fixed_step.integrate`).
     meta : dict
         Run metadata.

@@ -7,7 +7,7 @@
     τ[k], s[k+1]    = ctrl_step(s[k], y[k], r[k])           (:func:`~.discrete_robot.discretise_dme_da`)
     x(t_(k+1))      = RK4 over ``substeps`` steps with τ[k] held and the loop's disturbance w(t)
 
-on the plant, reference and disturbance of a continuous :class:`~.closed_loop.ClosedLoop` (its
+on the plant, reference and disturbance of a continuous :class:`~.tracking_loop.ClosedLoop` (its
 plant parameters, its initial state, the ESO started as the continuous loop's).  The whole run
 is one CasADi ``mapaccum``; the result is a :class:`~.sampled.SampledSimulation`, and
 :func:`sampled_robot_result` turns it into the :class:`~.results.SimulationResult` of the
@@ -25,12 +25,12 @@ from dmeda_ctrl.errors import DivergenceError, ModelError
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import require_int, require_positive
 
-from .closed_loop import ClosedLoop
 from .discrete_robot import DiscreteDmeDa
 from .integrators import rk4_step
 from .plant import plant_model
 from .results import SimulationResult, assemble_result
 from .sampled import DEFAULT_STATE_BOUND, SampledSimulation
+from .tracking_loop import ClosedLoop
 
 __all__ = ["simulate_sampled_robot", "robot_sample_function", "sampled_robot_result"]
 
@@ -90,7 +90,7 @@ def simulate_sampled_robot(
     Parameters
     ----------
     loop : ClosedLoop
-        Plant, reference, disturbance and initial state (:func:`~.closed_loop.closed_loop`,
+        Plant, reference, disturbance and initial state (:func:`~.tracking_loop.closed_loop`,
         without an actuation delay: a sampled delay is ``delay_samples`` of the controller).
     controller : DiscreteDmeDa
         From :func:`~.discrete_robot.discretise_dme_da`.

@@ -20,10 +20,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .closed_loop import ClosedLoop
 from .compiled import compile_cached
 from .fixed_step import loop_digest
 from .integrators import rk4_expr
+from .tracking_loop import ClosedLoop
 
 
 def _sources() -> str:

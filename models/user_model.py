@@ -1,6 +1,6 @@
 """A user's model with names, its ADRC controller settings and its ``--config`` file.
 
-* :class:`NamedModel` — ``ode(x, u, p) -> xdot`` with named :class:`~dmeda_ctrl.layout.Layout`
+* :class:`NamedModel` — ``ode(x, u, p) -> xdot`` with named :class:`~dmeda_ctrl.layouts.Layout`
   objects for x, u, p (what :func:`~.adrc.adrc_controller` and
   :func:`dmeda_ctrl.analysis.linearise` read), built by :func:`named_model` from what a
   model file returns (:func:`~.model_file.model_arguments`). Parameters given as bare
@@ -29,7 +29,7 @@ import casadi as ca
 
 from dmeda_ctrl.errors import ModelError
 from dmeda_ctrl.io import read_text_file
-from dmeda_ctrl.layout import Layout, Signal, layout
+from dmeda_ctrl.layouts import Layout, Signal, layout
 from dmeda_ctrl.options import require_finite
 
 if sys.version_info >= (3, 11):

@@ -286,7 +286,7 @@ def get_velocity_controller(name: str, config: Config | None = None) -> Velocity
     Returns
     -------
     VelocityControllerModel
-        The controller, ready for :func:`~.closed_loop.closed_loop`.
+        The controller, ready for :func:`~.tracking_loop.closed_loop`.
 
     Raises
     ------

@@ -24,7 +24,7 @@ from dmeda_ctrl.errors import ConfigError, MapError
 from dmeda_ctrl.options import check_unknown, from_mapping
 from dmeda_ctrl.registry import Registry
 from dmeda_ctrl.rng import make_rng
-from dmeda_ctrl.termination import Stagnation, Termination
+from dmeda_ctrl.terminations import Stagnation, Termination
 
 from .grid import GridMap
 

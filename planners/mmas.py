@@ -9,7 +9,7 @@ Per iteration: ``n_ants`` walks (:mod:`~dmeda_ctrl.planners.antwalk`), then
 With ``local_search="window"`` (the default) the ``ls_ants`` best ants of each iteration
 are improved by the bounded-window local search of :mod:`~dmeda_ctrl.planners.localsearch`
 before the deposit (MMAS with local search, Stützle & Hoos).  The run stops by its
-:class:`~dmeda_ctrl.termination.Termination`; ``max_evaluations`` counts ant walks and is
+:class:`~dmeda_ctrl.terminations.Termination`; ``max_evaluations`` counts ant walks and is
 met exactly (the last iteration sends only the walks that remain).
 
 The pheromone starts at τ_max computed from the octile lower bound of the length (an

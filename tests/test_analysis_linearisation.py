@@ -27,7 +27,7 @@ from dmeda_ctrl.analysis.linearisation import (
     linearise_along,
     linearise_function,
 )
-from dmeda_ctrl.analysis.stability import lyapunov_check, stability
+from dmeda_ctrl.analysis.stability_analysis import lyapunov_check, stability
 from dmeda_ctrl.config import ESOGains, KinematicGains, default_config
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.models.eso import eso_model
@@ -160,8 +160,8 @@ def test_kinematic_linear_response_matches_nonlinear_for_small_errors():
 
 
 def test_full_loop_linear_model_matches_models_simulation_for_small_offset():
-    from dmeda_ctrl.models.closed_loop import closed_loop
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
+    from dmeda_ctrl.models.tracking_loop import closed_loop
 
     config = default_config()
     lin = tracking_error_model(config)
@@ -179,7 +179,7 @@ def test_full_loop_linear_model_matches_models_simulation_for_small_offset():
 
 
 def test_world_frame_closed_loop_linearisation_is_time_invariant_and_agrees():
-    from dmeda_ctrl.models.closed_loop import closed_loop
+    from dmeda_ctrl.models.tracking_loop import closed_loop
 
     config = default_config()
     loop = closed_loop(config, reference="line")
@@ -247,9 +247,9 @@ def test_linearise_rejects_bad_requests():
 
 
 def test_full_loop_step_response_matches_models_simulation():
-    from dmeda_ctrl.models.closed_loop import closed_loop
     from dmeda_ctrl.models.disturbance import step
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
+    from dmeda_ctrl.models.tracking_loop import closed_loop
 
     config = default_config()
     lin = tracking_error_model(config)  # inputs w = (force_x, force_y, force_theta, accel_v, accel_omega)
@@ -300,7 +300,7 @@ def test_linearise_any_model_names_its_signals():
 
 
 def test_closed_loop_statespace_uses_layout_names():
-    from dmeda_ctrl.models.closed_loop import closed_loop
+    from dmeda_ctrl.models.tracking_loop import closed_loop
 
     loop = closed_loop(reference="line")
     x0 = loop.x0()
@@ -324,7 +324,7 @@ def test_stability_and_margins_on_the_cartpole_adrc_loop():
     """Margins of the ADRC loop cut at the force: |L(jω_gc)| = 1 and 180° + ∠L(jω_gc) = PM
     (1e-6); the loop closed with a Padé delay of 0.9·DM is stable, of 1.1·DM unstable."""
     from dmeda_ctrl.analysis import linearise
-    from dmeda_ctrl.analysis.stability import rhp_pole_count, stability, stability_margins
+    from dmeda_ctrl.analysis.stability_analysis import rhp_pole_count, stability, stability_margins
     from examples import cartpole
 
     model = cartpole.cartpole_system().derive()

@@ -14,7 +14,7 @@ from dmeda_ctrl.analysis.loop_observer import (
     LoopObserverCriteria,
     loop_observer_study,
 )
-from dmeda_ctrl.analysis.stability import stability
+from dmeda_ctrl.analysis.stability_analysis import stability
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.models.adrc import adrc_controller
 from dmeda_ctrl.models.entry import resolve_model

@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 
 from dmeda_ctrl.analysis.loop_response import loop_responses, response_grid
 from dmeda_ctrl.analysis.model_loop import loop_linearisation
-from dmeda_ctrl.analysis.stability import stability
+from dmeda_ctrl.analysis.stability_analysis import stability
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.models.entry import resolve_model
 from dmeda_ctrl.models.user_model import ControllerSpec
@@ -99,7 +99,7 @@ def _cubic_loop():
     escapes in finite time (x³ − 2x + 2 > 0 for every x above its only root −1.77)."""
     import casadi as ca
 
-    from dmeda_ctrl.layout import layout
+    from dmeda_ctrl.layouts import layout
     from dmeda_ctrl.models.entry import ModelLoop
 
     x, r, p, up = ca.SX.sym("x"), ca.SX.sym("u"), ca.SX.sym("p"), ca.SX.sym("u_p")

@@ -17,7 +17,7 @@ from conftest import FIXTURES
 
 from dmeda_ctrl.analysis.linearisation import finite_difference_jacobians, linearise_function
 from dmeda_ctrl.analysis.model_loop import analyse_model_loop, stability_reason
-from dmeda_ctrl.analysis.stability import GAIN_MARGIN_INFINITE, MARGIN_EPSW, stability
+from dmeda_ctrl.analysis.stability_analysis import GAIN_MARGIN_INFINITE, MARGIN_EPSW, stability
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.io import dumps_json
 from dmeda_ctrl.models.entry import resolve_model

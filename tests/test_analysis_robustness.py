@@ -23,7 +23,7 @@ from dmeda_ctrl.analysis.robustness import (
 )
 from dmeda_ctrl.analysis.robustness_tasks import check_executor
 from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.models.closed_loop import closed_loop
+from dmeda_ctrl.models.tracking_loop import closed_loop
 
 SPECS = ["mass=normal(20,2)", "friction_theta=uniform(1.5,2.5)", "disturbance_x=scale(0.8,1.2)"]
 

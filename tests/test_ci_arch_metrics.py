@@ -119,6 +119,19 @@ def test_a_moved_name_redirect_is_counted_apart_and_is_no_edge(metrics, tmp_path
     assert metrics.import_cycles(tmp_path)["intra"] == []
 
 
+def test_a_renamed_modules_old_name_is_counted_as_a_redirect(metrics, tmp_path):
+    """The old names of renamed modules (``MOVED_MODULES`` of ``_lazy.py``) are redirects."""
+    files = dict(SCRATCH)
+    files["dmeda_ctrl/_lazy.py"] = (
+        "def lazy_exports(package, owners): ...\n"
+        'MOVED_MODULES: dict[str, str] = {"dmeda_ctrl.fmu.old": "dmeda_ctrl.fmu.a"}\n'
+    )
+    tree = _tree(tmp_path, files)
+    assert metrics.moved_modules(tree) == {"dmeda_ctrl.fmu.old": "dmeda_ctrl.fmu.a"}
+    assert metrics.import_graph(tree)[1] == ["dmeda_ctrl.fmu.old -> dmeda_ctrl.fmu.a"]
+    assert metrics.moved_modules(_tree(tmp_path / "bare", {"models/m.py": ""})) == {}
+
+
 def test_tests_by_module_and_the_top_level_api(metrics, tmp_path):
     files = dict(SCRATCH)
     files["dmeda_ctrl/limits.py"] = "x = 1\n"

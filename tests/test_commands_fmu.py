@@ -62,7 +62,7 @@ def test_cosim_json_and_compare(cli):
     assert res["meta"]["coupling"] == "stage"
     # the metric is the native run's own (stage coupling = the native RK4 loop to round-off)
     from dmeda_ctrl.fmu.export import build_closed_loop
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     native = simulate(build_closed_loop("line"), 2.0, 1e-3, method="rk4")
     assert res["position_error_max"] == pytest.approx(native.metrics.position_error_max, abs=1e-9)

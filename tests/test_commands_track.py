@@ -437,9 +437,9 @@ def test_track_period_bad_input_exits_2_one_line_nothing_written(cli, tmp_path, 
 
 
 def test_track_robot_period_converges_to_the_continuous_track_and_csv_equals_the_library(cli, tmp_path):
-    from dmeda_ctrl.models.closed_loop import closed_loop
     from dmeda_ctrl.models.discrete_robot import discretise_dme_da
     from dmeda_ctrl.models.sampled_robot import sampled_robot_result, simulate_sampled_robot
+    from dmeda_ctrl.models.tracking_loop import closed_loop
 
     runs = {}
     for name, extra in (("c", []), ("s", ["--period", "2e-3"])):

@@ -88,6 +88,10 @@ def test_entry_point_has_an_example(name):
 def test_walk_finds_the_library():
     # the walk reaches the subpackages (an empty walk would make the tests above vacuous)
     names = _module_names()
-    assert {"dmeda_ctrl.models.eso", "dmeda_ctrl.analysis.stability", "dmeda_ctrl.fmu.system"} <= set(names)
+    assert {
+        "dmeda_ctrl.models.eso",
+        "dmeda_ctrl.analysis.stability_analysis",
+        "dmeda_ctrl.fmu.system",
+    } <= set(names)
     assert "dmeda_ctrl.models.eso" in MODULES_WITH_EXAMPLES
     assert set(AWAITING_EXAMPLES) <= set(ENTRY_POINTS)

@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import importlib
+import importlib.util
+import pkgutil
+import re
 import subprocess
 import sys
 
 import pytest
 
-from dmeda_ctrl._lazy import lazy_exports
+from dmeda_ctrl._lazy import MOVED_MODULES, lazy_exports
+
+_MISSING = object()
 
 LAZY_PACKAGES = (
     "dmeda_ctrl.models",
@@ -77,7 +82,7 @@ def test_the_top_level_offers_the_entry_points_lazily():
     assert set(ENTRY_POINTS) | {"System"} <= set(dc.__all__) and set(dc.__all__) <= set(dir(dc))
     from dmeda_ctrl.analysis.linearisation import linearise
     from dmeda_ctrl.fmu.system import System
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     assert dc.linearise is linearise and dc.System is System and dc.simulate is simulate
     for name in dc.__all__:
@@ -90,3 +95,45 @@ def test_the_top_level_offers_the_entry_points_lazily():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize(("old", "new"), sorted(MOVED_MODULES.items()))
+def test_a_renamed_modules_old_path_warns_and_is_the_new_module(old, new):
+    """For one release the old path imports, warns naming the new one and yields the same objects
+    (the new module itself); the function the old module was named after is a lazy export of its
+    subpackage now (``dmeda_ctrl.models.simulate`` is the function again afterwards; the top
+    level's curated ``__all__`` offers ``layout`` and ``termination`` from their modules only)."""
+    parent_name, _, child = old.rpartition(".")
+    parent = importlib.import_module(parent_name)
+    target = importlib.import_module(new)
+    saved = vars(parent).get(child, _MISSING)
+    sys.modules.pop(old, None)
+    try:
+        with pytest.warns(
+            DeprecationWarning, match=rf"module {re.escape(old)} was renamed {re.escape(new)};"
+        ):
+            module = importlib.import_module(old)
+        assert module is target and sys.modules[old] is target
+        exec(f"from {old} import {', '.join(target.__all__)}", namespace := {})
+        assert all(namespace[name] is getattr(target, name) for name in target.__all__)
+    finally:
+        sys.modules.pop(old, None)
+        if saved is _MISSING:
+            vars(parent).pop(child, None)
+        else:
+            setattr(parent, child, saved)
+    if parent_name != "dmeda_ctrl":  # the shadowed function: exported by its subpackage
+        assert child in parent.__all__ and getattr(parent, child) is getattr(target, child)
+    # no file at the old path (the import hook answers for it), so no package walk lists it
+    assert importlib.util.find_spec(old).origin is None and child not in {
+        m.name for m in pkgutil.iter_modules(parent.__path__)
+    }
+    with pytest.raises(ModuleNotFoundError, match="No module named 'dmeda_ctrl.nothing'"):
+        importlib.import_module("dmeda_ctrl.nothing")
+
+
+def test_a_renamed_modules_warning_names_the_importing_line():
+    """Shown by default in a script (the warning is attributed to its import, not importlib's)."""
+    code = "import sys\nimport dmeda_ctrl.termination\n"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stderr.startswith("<string>:2: DeprecationWarning: module dmeda_ctrl.termination was renamed")

@@ -22,7 +22,7 @@ import pytest
 from dmeda_ctrl.analysis import loops, observer
 from dmeda_ctrl.planners import antwalk, grid
 from dmeda_ctrl.planners.base import PLANNERS
-from dmeda_ctrl.termination import Termination
+from dmeda_ctrl.terminations import Termination
 
 NAMES = PLANNERS.names()
 _ENTRY = re.compile(r"^(\w+) : [^\n]*?, default (.+)$")

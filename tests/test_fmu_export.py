@@ -210,7 +210,7 @@ def test_cs_substeps_advance_time_in_a_time_varying_model(fmi):
     sub-steps at the step's start time, differs by 4.6e-3 relative — the autonomous plant
     of the test above cannot see it)."""
     from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     loop = cache.closed_loop("circle")
     res = simulate_with_fmpy(cache.closed_loop_fmu("circle", fmi, "cs"), duration=2.0, step=1e-2)
@@ -223,7 +223,7 @@ def test_cs_substeps_advance_time_in_a_time_varying_model(fmi):
 @pytest.mark.parametrize("reference", ["line", "circle"])
 def test_closed_loop_me_fmu_matches_native_cvodes(reference):
     from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     loop = cache.closed_loop(reference)
     res = simulate_with_fmpy(cache.closed_loop_fmu(reference, 3), duration=8.0, step=0.01, tolerance=1e-10)
@@ -246,7 +246,7 @@ def test_closed_loop_me_fmu_matches_native_cvodes(reference):
 def test_closed_loop_cs_fmu_matches_native_rk4(reference):
     """CS FMU (RK4, 1 ms inside) = native RK4 at 1 ms to round-off."""
     from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     loop = cache.closed_loop(reference)
     res = simulate_with_fmpy(cache.closed_loop_fmu(reference, 2), duration=5.0, step=1e-3)
@@ -259,7 +259,7 @@ def test_closed_loop_cs_fmu_matches_native_rk4(reference):
 
 def test_closed_loop_gains_are_tunable():
     from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     loop = cache.closed_loop("circle")
     res = simulate_with_fmpy(
@@ -284,7 +284,7 @@ def test_closed_loop_fmu_with_planned_reference_file(tmp_path):
     from dmeda_ctrl.fmu.export import build_closed_loop, export_closed_loop_fmu
     from dmeda_ctrl.fmu.simulate import simulate_with_fmpy
     from dmeda_ctrl.models.reference import circle_reference, load_reference, save_reference
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     ref_file = tmp_path / "planned.json"
     save_reference(circle_reference(radius=1.5, speed=0.4), ref_file, times=np.linspace(0.0, 6.0, 121))

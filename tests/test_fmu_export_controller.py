@@ -104,7 +104,7 @@ def test_plant_and_controller_fmus_reproduce_the_native_closed_loop(fmi, tmp_pat
     """At h = 1 ms the FMU loop trails the native loop by at most v_r h / 2 (the mean delay
     of a zero-order hold; 2.5e-4 m at v_r = 0.5 m/s), + 5 %; the native ZOH loop equals
     the FMU loop to 1e-9 m, and the difference is first order in h."""
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     loop = cache.closed_loop("circle")
     v_r = float(np.max(np.abs([loop.reference.evaluate(t)[3] for t in np.linspace(0.0, DURATION, 201)])))
@@ -153,7 +153,7 @@ def test_cli_exports_the_controller_fmu(cli, tmp_path):
 def test_controller_fmu_refuses_a_loop_with_delay(tmp_path):
     from dmeda_ctrl.errors import FMUInputError
     from dmeda_ctrl.fmu import export_controller_fmu
-    from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
+    from dmeda_ctrl.models.tracking_loop import ClosedLoopOptions, closed_loop
 
     loop = closed_loop(reference="line", options=ClosedLoopOptions(delay=0.01))
     with pytest.raises(FMUInputError, match="no actuation-delay model"):
@@ -195,7 +195,7 @@ def test_two_fmu_system_file_reproduces_the_native_closed_loop(fmi, cli, tmp_pat
     zero-order hold's v_r h / 2 (+ 5 %) of the native continuous loop at h = 1 ms."""
     import csv
 
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     loop, h, duration = cache.closed_loop("circle"), 1e-3, 1.0
     w = _disturbance(loop)

@@ -170,7 +170,7 @@ def test_closed_loop_matrix_vs_native(fmi, interface):
     CS: = ``simulate(rk4, 1 ms)`` to 1e-9."""
     from fmpy import simulate_fmu
 
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     loop = cache.closed_loop("circle")
     path = str(cache.closed_loop_fmu("circle", fmi, interface))

@@ -17,7 +17,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from dmeda_ctrl.errors import FMUInputError
-from dmeda_ctrl.layout import Layout
+from dmeda_ctrl.layouts import Layout
 
 DEFAULTS = {"mass": 1.5, "length": 0.7, "damping": 0.3, "gravity": 9.81}
 

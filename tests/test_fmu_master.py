@@ -10,11 +10,11 @@ import pytest
 
 from dmeda_ctrl.errors import DivergenceError, FMUInputError, ModelError
 from dmeda_ctrl.fmu.master import CANONICAL_NAMES, check_divergence, cosimulate, resolve_mapping
-from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.models.simulation import simulate
 
 
 def _native(reference, duration, h, method="rk4"):
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     loop = cache.closed_loop(reference)
     if method == "rk4":
@@ -88,7 +88,7 @@ def test_master_drives_third_party_pythonfmu_plant():
 
 def test_parameters_are_passed_to_the_fmu():
     from dmeda_ctrl.fmu.master import cosimulate
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     loop = cache.closed_loop("line")
     p = loop.parameter_vector(mass=30.0, disturbance_x=-3.0)
@@ -104,7 +104,7 @@ def test_time_varying_disturbance_is_fed_through_fmu_inputs():
     from dmeda_ctrl.fmu.export import build_closed_loop
     from dmeda_ctrl.fmu.master import cosimulate
     from dmeda_ctrl.models.disturbance import square_wave
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     loop = build_closed_loop("line", disturbance=square_wave(amplitude=5.0, period=1.0, start=0.25))
     res = cosimulate(cache.plant_fmu(3), loop, duration=2.0, step=1e-3, coupling="stage")
@@ -138,7 +138,7 @@ def test_master_input_errors(tmp_path):
 
 def test_delay_is_rejected():
     from dmeda_ctrl.fmu.master import controller_function
-    from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
+    from dmeda_ctrl.models.tracking_loop import ClosedLoopOptions, closed_loop
 
     loop = closed_loop(reference="line", options=ClosedLoopOptions(delay=0.05))
     with pytest.raises(ModelError, match="does not model actuation delay"):
@@ -206,8 +206,8 @@ def test_cs_fmu_runs_inside_fmpy_container_fmu():
 def test_controller_function_with_command_delay_signal_at_zero_delay():
     """delay_signal="command" without delay: the master's controller equals the loop's."""
     from dmeda_ctrl.fmu.master import controller_function, cosimulate
-    from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
+    from dmeda_ctrl.models.tracking_loop import ClosedLoopOptions, closed_loop
 
     loop = closed_loop(reference="circle", options=ClosedLoopOptions(delay_signal="command"))
     assert controller_function(loop).numel_out(0) == 2
@@ -322,7 +322,7 @@ def test_x0_and_p_sizes_are_checked_before_the_fmu_is_opened(tmp_path):
         cosimulate(missing, loop, duration=0.1, step=0.5)
     with pytest.raises(FMUInputError, match="coupling must be one of"):
         cosimulate(missing, loop, duration=0.1, coupling="euler")
-    from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
+    from dmeda_ctrl.models.tracking_loop import ClosedLoopOptions, closed_loop
 
     delayed = closed_loop(reference="line", options=ClosedLoopOptions(delay=0.05))
     with pytest.raises(ModelError, match="does not model actuation delay"):
@@ -458,8 +458,8 @@ def test_check_divergence_box_spans_the_run_from_a_late_start():
 
     Written against a mutation-run survivor of dmeda_ctrl/fmu/master.py.
     """
-    from dmeda_ctrl.models.closed_loop import closed_loop
     from dmeda_ctrl.models.reference import table_reference
+    from dmeda_ctrl.models.tracking_loop import closed_loop
 
     tt = np.linspace(5.0, 45.0, 401)
     n = tt.size

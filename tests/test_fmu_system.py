@@ -36,7 +36,7 @@ def _plant_ctrl(fmi=3, coupling="zoh", order="jacobi", reference="line"):
 
 def test_stage_system_equals_native_rk4():
     """Monolithic RK4 over FMU + native controller states = the native RK4 closed loop (1e-10)."""
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     loop, system = _plant_ctrl(3, coupling="stage")
     with system:
@@ -51,7 +51,7 @@ def test_stage_system_equals_native_rk4():
 @pytest.mark.parametrize("order", ["jacobi", "gauss-seidel"])
 def test_plant_fmu_with_native_controller_vs_native_loop(order):
     """Zero-order hold at h: O(h) to the continuous loop (CVODES 1e-11); halving h halves it."""
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     loop = cache.closed_loop("line")
     exact = simulate(loop, 2.0, 1e-3, method="cvodes", rtol=1e-11, atol=1e-12)

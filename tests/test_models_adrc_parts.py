@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.layout import layout
+from dmeda_ctrl.layouts import layout
 from dmeda_ctrl.models.adrc import adrc_controller
 from dmeda_ctrl.models.adrc_parts import control_index, controller_alone, plant_inputs
 

@@ -19,8 +19,8 @@ from dmeda_ctrl.models.baselines import (
     disturbance_estimate_function,
     high_frequency_gain,
 )
-from dmeda_ctrl.models.closed_loop import closed_loop
-from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.models.simulation import simulate
+from dmeda_ctrl.models.tracking_loop import closed_loop
 from dmeda_ctrl.models.velocity import available_velocity_controllers, get_velocity_controller
 
 #: Steady position error bound (t >= 5 s) of every tuned baseline under the paper's constant
@@ -132,8 +132,8 @@ def test_bad_inputs():
 def test_implied_disturbance_estimate_converges_to_truth(name):
     """Each baseline's implied estimate d̂ tracks the true lumped disturbance on the v channel."""
     from dmeda_ctrl.models.baselines import controller_disturbance_estimate
-    from dmeda_ctrl.models.closed_loop import closed_loop
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
+    from dmeda_ctrl.models.tracking_loop import closed_loop
 
     loop = closed_loop(reference="line", disturbance_spec="constant", velocity_controller=name)
     result = simulate(loop, duration=15.0, dt=2e-3)

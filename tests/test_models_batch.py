@@ -18,10 +18,10 @@ from dmeda_ctrl.errors import LimitError, ModelError, RunStopped
 from dmeda_ctrl.models import batch as batch_module
 from dmeda_ctrl.models import chunk_build, fixed_step
 from dmeda_ctrl.models.batch import METRIC_NAMES, parameter_matrix, simulate_batch
-from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
 from dmeda_ctrl.models.metrics import MetricsAccumulator, tracking_metrics
 from dmeda_ctrl.models.monitor import MonitorOptions
-from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.models.simulation import simulate
+from dmeda_ctrl.models.tracking_loop import ClosedLoopOptions, closed_loop
 from dmeda_ctrl.rng import make_rng
 
 #: Length of the closed loop's parameter vector (plant, kinematic, ESO parameters).

@@ -11,9 +11,9 @@ import pytest
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.models import _chunk_sums as chunk_sums
 from dmeda_ctrl.models._chunk_sums import SUMS, native_sums, numpy_sums, sums_kernel
-from dmeda_ctrl.models.closed_loop import closed_loop
 from dmeda_ctrl.models.metrics import MetricsAccumulator
-from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.models.simulation import simulate
+from dmeda_ctrl.models.tracking_loop import closed_loop
 
 PEAKS = [i for i, name in enumerate(SUMS) if name.startswith(("peak_", "max_"))]
 

@@ -11,10 +11,10 @@ import pytest
 
 from dmeda_ctrl.config import Config, ESOGains
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.models.closed_loop import closed_loop
 from dmeda_ctrl.models.codegen_c import generate_c
 from dmeda_ctrl.models.codegen_run import FLOAT_BOUND, load_c, verify_c
 from dmeda_ctrl.models.discrete_robot import discretise_dme_da
+from dmeda_ctrl.models.tracking_loop import closed_loop
 
 
 def _acceleration(tau, robot):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.layout import layout
+from dmeda_ctrl.layouts import layout
 from dmeda_ctrl.models.lagrange import LagrangianSystem
 
 RNG = 20240601

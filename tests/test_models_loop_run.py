@@ -12,7 +12,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from dmeda_ctrl.errors import DivergenceError, ModelError
-from dmeda_ctrl.layout import layout
+from dmeda_ctrl.layouts import layout
 from dmeda_ctrl.models.adrc import adrc_controller
 from dmeda_ctrl.models.entry import ModelLoop
 from dmeda_ctrl.models.loop_run import InputDisturbance, simulate_loop, unique_names

@@ -16,7 +16,6 @@ import pytest
 
 from dmeda_ctrl.config import Config, DynamicGains, default_config
 from dmeda_ctrl.errors import DivergenceError, ModelError, SimulationError
-from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
 from dmeda_ctrl.models.evaluate import BufferedFunction
 from dmeda_ctrl.models.integrators import rk4_step
 from dmeda_ctrl.models.monitor import (
@@ -25,8 +24,9 @@ from dmeda_ctrl.models.monitor import (
     rk4_amplification,
     stable_step,
 )
-from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.models.simulation import simulate
 from dmeda_ctrl.models.step_checks import probe_function
+from dmeda_ctrl.models.tracking_loop import ClosedLoopOptions, closed_loop
 
 LINE = r"diverged at t = [0-9.e+-]+ s: .+; try --dt [0-9.e+-]+ / --method cvodes"
 

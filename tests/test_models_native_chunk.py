@@ -17,10 +17,10 @@ from dmeda_ctrl.config import Config, DynamicGains
 from dmeda_ctrl.errors import ModelError
 from dmeda_ctrl.models import chunk_build, fixed_step
 from dmeda_ctrl.models import native_chunk as nc
-from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
 from dmeda_ctrl.models.fixed_step import fixed_step_simulator, initial_state
 from dmeda_ctrl.models.reference import circle_reference, reference_from_table
-from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.models.simulation import simulate
+from dmeda_ctrl.models.tracking_loop import ClosedLoopOptions, closed_loop
 
 
 def _delay_config() -> Config:

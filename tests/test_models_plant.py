@@ -15,9 +15,9 @@ from scipy.integrate import solve_ivp
 
 from dmeda_ctrl.analysis.error_models import tracking_error_model
 from dmeda_ctrl.config import Config, RobotParameters, default_config
-from dmeda_ctrl.models.closed_loop import closed_loop
 from dmeda_ctrl.models.plant import PARAMETER_NAMES, plant_model
-from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.models.simulation import simulate
+from dmeda_ctrl.models.tracking_loop import closed_loop
 from dmeda_ctrl.models.velocity import nominal_input_matrix
 
 

@@ -8,10 +8,10 @@ import pytest
 
 from dmeda_ctrl.config import Config, ESOGains
 from dmeda_ctrl.errors import DivergenceError, ModelError
-from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
 from dmeda_ctrl.models.discrete_robot import discretise_dme_da
 from dmeda_ctrl.models.sampled_robot import simulate_sampled_robot
-from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.models.simulation import simulate
+from dmeda_ctrl.models.tracking_loop import ClosedLoopOptions, closed_loop
 
 
 def _difference(loop, T):

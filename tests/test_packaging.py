@@ -335,7 +335,7 @@ def test_installed_package_under_test(installed_package: Path) -> None:
         ("numba", "import dmeda_ctrl.planners.astar", "planners"),
         (
             "cma",
-            "from dmeda_ctrl.optim import optimizer, problem; from dmeda_ctrl.termination import Termination; "
+            "from dmeda_ctrl.optim import optimizer, problem; from dmeda_ctrl.terminations import Termination; "
             "optimizer('cma-es').minimize(problem('sphere', 2), Termination(max_evaluations=20), seed=0)",
             "bench",
         ),

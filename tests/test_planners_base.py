@@ -22,7 +22,7 @@ from dmeda_ctrl.planners.base import (
     planner,
 )
 from dmeda_ctrl.planners.grid import grid_map
-from dmeda_ctrl.termination import Stagnation
+from dmeda_ctrl.terminations import Stagnation
 
 ALL = sorted(PLANNERS)
 FAST = {

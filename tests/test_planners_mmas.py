@@ -212,7 +212,7 @@ def test_iteration_improves_exactly_its_ls_ants_best_walks(ls_ants, change):
 def _stop_with_tol(history: list[float], stagnation: int, tol: float, max_iterations: int) -> int:
     """Iterations a run must last: the first with *stagnation* consecutive iterations in which
     the best length has not improved by more than *tol* on the best at the last counted
-    improvement (the :class:`~dmeda_ctrl.termination.Termination` rule), else the cap."""
+    improvement (the :class:`~dmeda_ctrl.terminations.Termination` rule), else the cap."""
     anchor, since = history[0], 0
     for it in range(1, len(history)):
         if anchor - history[it] > max(tol, 1e-12):

@@ -27,7 +27,7 @@ from dmeda_ctrl.errors import BenchmarkError
 from dmeda_ctrl.io import atomic_path, atomic_write_text, dumps_json
 from dmeda_ctrl.optim import optimizer, problem
 from dmeda_ctrl.options import require_int
-from dmeda_ctrl.termination import Termination
+from dmeda_ctrl.terminations import Termination
 
 from .paper_values import TABLE1, TABLE1_ALGORITHM_MAP
 from .runner import Executor, Task, progress_default

@@ -113,8 +113,8 @@ def _config(column: str, delay_aware: bool):
 @lru_cache(maxsize=32)
 def _loop(column: str, reference: str, disturbance: str, noise: float, delay: float, delay_aware: bool):
     from dmeda_ctrl.models.baselines import baseline_controller, baseline_gains, delay_aware_gains
-    from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
-    from dmeda_ctrl.models.simulate import fixed_step_simulator
+    from dmeda_ctrl.models.simulation import fixed_step_simulator
+    from dmeda_ctrl.models.tracking_loop import ClosedLoopOptions, closed_loop
 
     config = _config(column, delay_aware)
     ctrl: Any
@@ -220,7 +220,7 @@ def control_run(
         Scenario, controller, seed, scale, ``diverged`` (with the monitor's ``error``), the
         tracking metrics and the scenario's extra quantities.
     """
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     s = scenario_settings(scenario, quick)
     loop, sim = _loop(column, s["reference"], s["disturbance"], s["noise"], s["delay"], s["delay_aware"])

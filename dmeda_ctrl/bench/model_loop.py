@@ -48,7 +48,7 @@ def _case(kwargs: dict[str, Any]) -> dict[str, Any]:
 
     from dmeda_ctrl.analysis.linearisation import finite_difference_jacobians, linearise_function
     from dmeda_ctrl.analysis.model_loop import analyse_model_loop
-    from dmeda_ctrl.analysis.stability import MARGIN_EPSW
+    from dmeda_ctrl.analysis.stability_analysis import MARGIN_EPSW
     from dmeda_ctrl.models.entry import resolve_model
 
     ml = resolve_model("cartpole", **kwargs)

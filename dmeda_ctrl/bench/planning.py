@@ -35,7 +35,7 @@ import numpy as np
 
 from dmeda_ctrl import datasets
 from dmeda_ctrl.planners.base import ORACLE_LABEL, heuristic_label
-from dmeda_ctrl.termination import Termination
+from dmeda_ctrl.terminations import Termination
 
 __all__ = [
     "PLANNERS",

@@ -53,9 +53,9 @@ from dmeda_ctrl.models.baselines import (
     baseline_controller,
     high_frequency_gain,
 )
-from dmeda_ctrl.models.closed_loop import closed_loop
 from dmeda_ctrl.models.disturbance import DisturbanceSpec, step
-from dmeda_ctrl.models.simulate import fixed_step_simulator, simulate
+from dmeda_ctrl.models.simulation import fixed_step_simulator, simulate
+from dmeda_ctrl.models.tracking_loop import closed_loop
 from dmeda_ctrl.optim import minimize
 from dmeda_ctrl.options import require_nonnegative, require_positive
 

@@ -301,7 +301,7 @@ def _kinematic(args: argparse.Namespace, config: Any) -> None:
     import numpy as np
 
     from ..analysis.error_models import kinematic_error_model, straight_line_kinematic_poles
-    from ..analysis.stability import stability
+    from ..analysis.stability_analysis import stability
 
     k = config.kinematic
     gains = dataclasses.replace(

@@ -554,7 +554,7 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
     )
     payload = res.to_dict()
     if args.compare:
-        from ..models.simulate import simulate
+        from ..models.simulation import simulate
 
         nat = simulate(loop, res.t[-1] - res.t[0], step, method="rk4")
         n = min(nat.t.size, res.t.size)

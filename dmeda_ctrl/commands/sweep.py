@@ -218,7 +218,7 @@ def _spec(args: argparse.Namespace):
     if not is_robot_args(args):
         return _model_spec(args)
     from ..analysis.robustness import LoopSpec
-    from ..models.closed_loop import ClosedLoopOptions
+    from ..models.tracking_loop import ClosedLoopOptions
 
     options = ClosedLoopOptions(torque_limit=args.torque_limit, delay=args.delay, noise=args.noise)
     return LoopSpec(
@@ -292,7 +292,7 @@ def run(args: argparse.Namespace) -> int:
     from ..analysis.robustness_report import write_study
     from ..analysis.robustness_tasks import TASK_RUNS, check_executor
     from ..limits import check_limit
-    from ..models.simulate import check_run
+    from ..models.simulation import check_run
 
     check_executor(args.executor, args.workers, TASK_RUNS, args.runs)  # before any worker starts
     check_limit("workers", args.threads, f"--threads {args.threads}")

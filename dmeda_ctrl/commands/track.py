@@ -330,8 +330,8 @@ def _problem(args: argparse.Namespace):
 
 def _loop(args: argparse.Namespace, config, reference):
     """The closed loop of the arguments."""
-    from ..models.closed_loop import ClosedLoopOptions, closed_loop
     from ..models.disturbance import disturbance_from_spec
+    from ..models.tracking_loop import ClosedLoopOptions, closed_loop
     from ..models.velocity import get_velocity_controller
 
     controller = get_velocity_controller(args.controller, config)
@@ -382,7 +382,7 @@ def run(args: argparse.Namespace) -> int:
     if args.disturbance is None:
         args.disturbance = _ROBOT_DISTURBANCE
     _check_args(args)
-    from ..models.simulate import check_run, simulate
+    from ..models.simulation import check_run, simulate
 
     start = time.perf_counter()
     config, reference, duration = _problem(args)

@@ -13,7 +13,7 @@ from dmeda_ctrl.fmu.master import cosimulate
 from dmeda_ctrl.fmu.reader import inspect_fmu
 from dmeda_ctrl.fmu.simulate import input_table, simulate_with_fmpy
 from dmeda_ctrl.io import atomic_write_text, dumps_json
-from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.models.simulation import simulate
 
 from .context import DemoContext
 

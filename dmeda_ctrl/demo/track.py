@@ -9,9 +9,9 @@ from pathlib import Path
 from typing import Any
 
 from dmeda_ctrl.io import atomic_write_text, dumps_json
-from dmeda_ctrl.models.closed_loop import closed_loop
 from dmeda_ctrl.models.reference import circle_reference, reference_from_table
-from dmeda_ctrl.models.simulate import simulate
+from dmeda_ctrl.models.simulation import simulate
+from dmeda_ctrl.models.tracking_loop import closed_loop
 from dmeda_ctrl.reference_table import ReferenceTable
 
 from .context import DemoContext

@@ -11,7 +11,7 @@ Cases (all at the same communication step, on the toolbox's plant FMU):
   low-level calls (``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` of an ``FMU2Slave``) with
   preallocated value references and buffers, the disturbance tabulated once and the same
   fused controller step Function;
-- ``native``: the toolbox's compiled native RK4 closed loop (:mod:`dmeda_ctrl.models.simulate`).
+- ``native``: the toolbox's compiled native RK4 closed loop (:mod:`dmeda_ctrl.models.simulation`).
 
 ``overhead_ratio`` = time per step of ``system_cs`` / time per step of ``hand_loop`` (the
 target is ≤ 1.3). Times are CPU seconds of the stepping loop (``time.process_time``: on a
@@ -39,7 +39,7 @@ from dmeda_ctrl.errors import BenchmarkError
 from dmeda_ctrl.models.disturbance import square_wave
 from dmeda_ctrl.models.evaluate import BufferedFunction
 from dmeda_ctrl.models.plant import PLANT_DISTURBANCES, PLANT_INPUTS, PLANT_STATES
-from dmeda_ctrl.models.simulate import fixed_step_simulator, simulate
+from dmeda_ctrl.models.simulation import fixed_step_simulator, simulate
 from dmeda_ctrl.options import require_positive
 
 from .blocks import FMUBlock
@@ -231,7 +231,7 @@ def cosim_benchmark(
         ),
         "native_compiled": bool(sim.compiled),
         "peers": peer,
-        "note": "CPU time of the stepping loop (master, hand); native = models.simulate rk4 "
+        "note": "CPU time of the stepping loop (master, hand); native = models.simulation rk4 "
         "(compiled, with outputs); best of interleaved repeats on a shared 2-core machine",
     }
 

@@ -19,7 +19,7 @@ from typing import Any
 import casadi as ca
 
 from dmeda_ctrl.errors import FMUInputError
-from dmeda_ctrl.layout import layout
+from dmeda_ctrl.layouts import layout
 
 from .build import ExportResult, export_spec
 from .ode import model_spec

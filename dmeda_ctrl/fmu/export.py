@@ -19,8 +19,8 @@ from typing import Any
 
 from dmeda_ctrl.config import Config, RobotParameters, default_config
 from dmeda_ctrl.errors import FMUInputError
-from dmeda_ctrl.models.closed_loop import ClosedLoop, closed_loop
 from dmeda_ctrl.models.model_file import MODEL_KEYS, identifier_from, load_model_arguments
+from dmeda_ctrl.models.tracking_loop import ClosedLoop, closed_loop
 
 from .build import DEFAULT_FIXED_STEP, ExportResult, export_spec
 from .ode import NamedSignals, model_spec
@@ -259,7 +259,7 @@ def export_closed_loop_fmu(
 
     See Also
     --------
-    dmeda_ctrl.models.closed_loop.closed_loop : The loop exported.
+    dmeda_ctrl.models.tracking_loop.closed_loop : The loop exported.
     export_plant_fmu : The plant alone.
 
     Examples
@@ -380,7 +380,7 @@ def _plant_source(model: str, parameters: Mapping[str, Any]) -> dict[str, Any]:
 
 def _loop_source(ml: Any, kind: str) -> dict[str, Any]:
     """:func:`export_model` arguments of the closed loop or the controller of a resolved ``--model``."""
-    from dmeda_ctrl.layout import layout
+    from dmeda_ctrl.layouts import layout
     from dmeda_ctrl.models.adrc_parts import controller_alone
     from dmeda_ctrl.models.loop_run import unique_names
 

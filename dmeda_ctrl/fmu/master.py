@@ -1,7 +1,7 @@
 """Co-simulation of the DME-DA controller with a plant FMU (a two-block :class:`~.system.System`).
 
 The robot-specific layer of the co-simulation package. The controller side is the closed
-loop's own CasADi model (:attr:`~dmeda_ctrl.models.closed_loop.ClosedLoop.core`: kinematic
+loop's own CasADi model (:attr:`~dmeda_ctrl.models.tracking_loop.ClosedLoop.core`: kinematic
 law, its exact rate, dynamic controller with ESO compensation, ESO), cut out by
 :func:`controller_function` and used as a native block (:func:`controller_block`); the
 plant is any FMU with the robot's inputs and outputs.
@@ -287,7 +287,7 @@ def cosimulate(
 
     See Also
     --------
-    dmeda_ctrl.models.simulate.simulate : The same loop simulated natively.
+    dmeda_ctrl.models.simulation.simulate : The same loop simulated natively.
     dmeda_ctrl.fmu.export.export_plant_fmu : A plant FMU to co-simulate.
 
     Examples

@@ -4,7 +4,7 @@ The model is a ``casadi.Function('ode', [x, u, p], [xdot])`` (or ``[t, x, u, p]`
 time-varying one: a first scalar input called ``t``), or any object with an ``ode()``
 method returning such a Function and ``states``/``inputs``/``parameters`` Layouts (the
 shape of :class:`dmeda_ctrl.models.lagrange.MechanicalModel`).  Names come as
-:class:`~dmeda_ctrl.layout.Layout` objects (names, units, descriptions, defaults) or as
+:class:`~dmeda_ctrl.layouts.Layout` objects (names, units, descriptions, defaults) or as
 plain lists of names; ``start`` and ``units`` mappings override start values and units by
 name.  Every problem is one line naming the argument it is about.
 """
@@ -18,7 +18,7 @@ from typing import Any
 import casadi as ca
 
 from dmeda_ctrl.errors import FMUInputError, ModelError
-from dmeda_ctrl.layout import Layout, Signal, layout
+from dmeda_ctrl.layouts import Layout, Signal, layout
 
 from .spec import FMUVariable, ModelSpec
 

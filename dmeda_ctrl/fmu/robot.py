@@ -23,9 +23,9 @@ import numpy as np
 
 from dmeda_ctrl.config import RobotParameters
 from dmeda_ctrl.errors import FMUInputError
-from dmeda_ctrl.layout import Layout, Signal, layout
-from dmeda_ctrl.models.closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
+from dmeda_ctrl.layouts import Layout, Signal, layout
 from dmeda_ctrl.models.plant import plant_model
+from dmeda_ctrl.models.tracking_loop import CLOSED_LOOP_OUTPUTS, ClosedLoop
 
 from .ode import model_spec
 from .spec import ModelSpec

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from dmeda_ctrl.errors import FMUInputError
-from dmeda_ctrl.layout import NAME_PATTERN
+from dmeda_ctrl.layouts import NAME_PATTERN
 
 from .units import parse_unit
 

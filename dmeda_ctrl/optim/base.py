@@ -28,7 +28,7 @@ from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import from_mapping, replace, require_int
 from dmeda_ctrl.registry import Registry
 from dmeda_ctrl.rng import make_rng as as_generator
-from dmeda_ctrl.termination import Stagnation, Termination, termination
+from dmeda_ctrl.terminations import Stagnation, Termination, termination
 
 from .problems import Problem, custom_problem
 

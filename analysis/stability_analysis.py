@@ -388,7 +388,7 @@ def stability_reason(A: Any, result: StabilityResult) -> str:
     A : array_like
         The closed-loop state matrix.
     result : StabilityResult
-        Its :func:`~.stability.stability` (with state names).
+        Its :func:`~.stability_analysis.stability` (with state names).
 
     Returns
     -------

@@ -14,12 +14,12 @@ from scipy.integrate import solve_ivp
 from dmeda_ctrl.config import RECOMMENDED_ESO_BANDWIDTH, Config, DynamicGains, ESOGains
 from dmeda_ctrl.errors import ConfigError, DivergenceError, LimitError, ModelError, SimulationError
 from dmeda_ctrl.models import compiled as compiled_mod
-from dmeda_ctrl.models import simulate as sim_mod
-from dmeda_ctrl.models.closed_loop import ClosedLoopOptions, closed_loop
+from dmeda_ctrl.models import simulation as sim_mod
 from dmeda_ctrl.models.disturbance import DisturbanceSpec, step
 from dmeda_ctrl.models.fixed_step import clear_cache
 from dmeda_ctrl.models.monitor import MonitorOptions
-from dmeda_ctrl.models.simulate import check_run, cvodes_wall_time, simulate
+from dmeda_ctrl.models.simulation import check_run, cvodes_wall_time, simulate
+from dmeda_ctrl.models.tracking_loop import ClosedLoopOptions, closed_loop
 
 PAPER = Config(eso=ESOGains.paper())
 
@@ -227,7 +227,7 @@ def test_result_outputs_csv_plot_dict(tmp_path):
 
 
 def test_parameters_change_without_rebuild():
-    from dmeda_ctrl.models.simulate import fixed_step_simulator
+    from dmeda_ctrl.models.simulation import fixed_step_simulator
 
     loop = closed_loop(reference="line", disturbance_spec="square")
     sim = fixed_step_simulator(loop, 2e-3)
@@ -241,8 +241,8 @@ def test_parameters_change_without_rebuild():
             simulate(loop, 1.0, dt=1e-3, simulator=sim)
 
 
-# -- From the mutation run of models/simulate.py ---------------------------------------------------
-# Tests written against mutants of ``models/simulate.py`` that survived (docs/testing.rst).
+# -- From the mutation run of models/simulation.py ---------------------------------------------------
+# Tests written against mutants of ``models/simulation.py`` that survived (docs/testing.rst).
 #
 # Cross-checks: the step count against ``ceil(duration/dt)`` computed by hand, the CVODES
 # run against a piece-free scipy ``solve_ivp`` (DOP853) on the same ``ClosedLoop.f``, the
@@ -267,7 +267,7 @@ def _dop853_reference(loop, times, x0, edges):
 
 
 def test_cvodes_wall_time_from_the_environment(monkeypatch):
-    """Written against a mutation-run survivor of models/simulate.py."""
+    """Written against a mutation-run survivor of models/simulation.py."""
     monkeypatch.delenv("DMEDA_CVODES_WALL_TIME", raising=False)
     assert cvodes_wall_time() == 600.0
     monkeypatch.setenv("DMEDA_CVODES_WALL_TIME", "  ")
@@ -288,7 +288,7 @@ def test_cvodes_wall_time_from_the_environment(monkeypatch):
 def test_check_run_counts_steps_to_cover_the_duration(duration, dt):
     """``n = ceil(duration/dt)`` up to a 1e-9 guard, so an exact multiple is not rounded up.
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     d, h, n = check_run(duration, dt)
     exact = duration / dt
@@ -298,7 +298,7 @@ def test_check_run_counts_steps_to_cover_the_duration(duration, dt):
 
 
 def test_check_run_delay_and_dt_bounds():
-    """Written against a mutation-run survivor of models/simulate.py."""
+    """Written against a mutation-run survivor of models/simulation.py."""
     assert check_run(1.0, 0.5, "cvodes", delay=0.999)[2] == 2
     with pytest.raises(ModelError, match=r"the delay \(1 s\) must be shorter than the duration \(1 s\)"):
         check_run(1.0, 0.1, delay=1.0)
@@ -308,7 +308,7 @@ def test_check_run_delay_and_dt_bounds():
 
 
 def test_final_check_names_the_first_non_finite_sample():
-    """Written against a mutation-run survivor of models/simulate.py."""
+    """Written against a mutation-run survivor of models/simulation.py."""
     times = 0.5 + 0.1 * np.arange(6)
     states = np.ones((6, 3))
     sim_mod._final_check(times, states)  # all finite: no error
@@ -321,7 +321,7 @@ def test_final_check_names_the_first_non_finite_sample():
 
 @pytest.mark.parametrize("method", ["rk4", "cvodes"])
 def test_without_the_monitor_a_diverged_run_is_still_refused(method):
-    """Written against a mutation-run survivor of models/simulate.py."""
+    """Written against a mutation-run survivor of models/simulation.py."""
     loop = closed_loop(reference="line")
     kwargs = dict(dt=0.2) if method == "rk4" else dict(dt=0.1, method="cvodes", max_steps=10**6)
     if method == "rk4":
@@ -340,7 +340,7 @@ def test_without_the_monitor_the_first_non_finite_sample_is_found_across_chunks(
     independent run (the diverging line at dt = 0.2 s, non-finite from sample 4 on: in the
     third or second chunk of 2 or 3 steps, in the only one of 200).
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     from dmeda_ctrl.models.fixed_step import fixed_step_simulator, initial_state, integrate
 
@@ -356,7 +356,7 @@ def test_without_the_monitor_the_first_non_finite_sample_is_found_across_chunks(
 
 
 def test_monitor_argument():
-    """Written against a mutation-run survivor of models/simulate.py."""
+    """Written against a mutation-run survivor of models/simulation.py."""
     loop = closed_loop(reference="line")
     assert sim_mod._monitor_options(True) is sim_mod._DEFAULT_MONITOR
     assert sim_mod._monitor_options(False) is None
@@ -376,13 +376,13 @@ def test_monitor_argument():
     "seed, expected", [(3, 3), (np.int64(4), 4), (True, None), (None, None), (np.random.default_rng(1), None)]
 )
 def test_meta_records_integer_seeds_only(seed, expected):
-    """Written against a mutation-run survivor of models/simulate.py."""
+    """Written against a mutation-run survivor of models/simulation.py."""
     meta = sim_mod._meta(closed_loop(reference="line"), "rk4", 0.01, 1.0, seed)
     assert meta["seed"] == expected and (expected is None or type(meta["seed"]) is int)
 
 
 def test_meta_describes_the_run_and_its_delay():
-    """Written against a mutation-run survivor of models/simulate.py."""
+    """Written against a mutation-run survivor of models/simulation.py."""
     opts = ClosedLoopOptions(torque_limit=50.0, use_eso=False, delay_signal="command", noise=0.01)
     loop = closed_loop(reference="circle", options=opts)
     meta = sim_mod._meta(loop, "cvodes", 0.02, 3.0, 7)
@@ -412,7 +412,7 @@ def test_meta_describes_the_run_and_its_delay():
 
 
 def test_simulator_of_another_step_and_noise_with_cvodes_are_refused():
-    """Written against a mutation-run survivor of models/simulate.py."""
+    """Written against a mutation-run survivor of models/simulation.py."""
     loop = closed_loop(reference="line")
     for method in ("rk4", "cvodes"):  # checked before any work, whatever the method
         with pytest.raises(ModelError, match="delay_method must be one of shift, pade, got 'smith'"):
@@ -430,7 +430,7 @@ def test_simulator_of_another_step_and_noise_with_cvodes_are_refused():
 
 @pytest.mark.parametrize("dt", [1e-3, 0.003, 0.1])
 def test_pieces_cover_every_sample_once_between_jump_times(dt):
-    """Written against a mutation-run survivor of models/simulate.py."""
+    """Written against a mutation-run survivor of models/simulation.py."""
     t0, t_end = 0.0, 3.0
     times = t0 + dt * np.arange(int(math.ceil(t_end / dt - 1e-9)) + 1)
     bounds = [t0, 0.4, 1.25, times[-1]]
@@ -450,7 +450,7 @@ def test_pieces_cover_every_sample_once_between_jump_times(dt):
 def test_cvodes_across_steps_matches_solve_ivp():
     """The piecewise CVODES run against one scipy DOP853 run per smooth interval (1e-6).
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     dist = DisturbanceSpec("steps", step(2.0, 0.35, "accel_v") + step(-1.5, 0.8, "accel_omega"), True)
     loop = closed_loop(reference="circle", disturbance_spec=dist)
@@ -465,7 +465,7 @@ def test_cvodes_pieces_hold_at_most_500_samples_and_about_half_a_second(dt, size
     """The documented granularity of the checks: 500 samples or 0.5 s of simulated time,
     whichever is fewer samples (at least one).
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     n = 2000 if dt < 0.1 else 20
     times = dt * np.arange(n + 1)
@@ -477,7 +477,7 @@ def test_cvodes_pieces_hold_at_most_500_samples_and_about_half_a_second(dt, size
 def test_the_samples_limit_counts_the_initial_sample(monkeypatch):
     """``duration/dt`` steps are ``duration/dt + 1`` samples: exactly at the limit passes.
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     monkeypatch.setenv("DMEDA_MAX_SAMPLES", "11")
     assert check_run(1.0, 0.1)[2] == 10
@@ -489,7 +489,7 @@ def test_the_samples_limit_counts_the_initial_sample(monkeypatch):
 
 
 def test_p_and_x0_of_the_right_size_must_still_be_finite():
-    """Written against a mutation-run survivor of models/simulate.py."""
+    """Written against a mutation-run survivor of models/simulation.py."""
     loop = closed_loop(reference="line")
     bad_p, bad_x = loop.p0.copy(), loop.x0()
     bad_p[3], bad_x[4] = np.nan, np.inf
@@ -505,7 +505,7 @@ def test_p_and_x0_of_the_right_size_must_still_be_finite():
 
 @pytest.mark.parametrize("method", ["rk4", "cvodes"])
 def test_given_p_and_x0_are_the_ones_simulated(method):
-    """Written against a mutation-run survivor of models/simulate.py."""
+    """Written against a mutation-run survivor of models/simulation.py."""
     loop = closed_loop(reference="line")
     x0 = loop.x0(0.2)
     x0[3] = 0.2
@@ -523,7 +523,7 @@ def test_cvodes_and_rk4_monitor_the_same_problem():
     """Both paths derive the monitor's bounds from the run's duration: equal bounds for the
     same run, larger ones for a longer run (the line's box grows with it).
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     loop = closed_loop(reference="line")
     rk4 = simulate(loop, 2.0, 0.002, initial_offset=0.1).meta["monitor"]
@@ -537,7 +537,7 @@ def test_cvodes_and_rk4_monitor_the_same_problem():
 def test_a_non_finite_cvodes_result_without_monitor_is_refused(monkeypatch):
     """Never a result of garbage: states with a NaN row from the integrator raise.
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     loop = closed_loop(reference="line")
 
@@ -552,7 +552,7 @@ def test_a_non_finite_cvodes_result_without_monitor_is_refused(monkeypatch):
 
 
 def test_cvodes_integrators_are_cached_per_loop_and_bounded():
-    """Written against a mutation-run survivor of models/simulate.py."""
+    """Written against a mutation-run survivor of models/simulation.py."""
     loop = closed_loop(reference="line")
     tol = (1e-8, 1e-10)
     a = sim_mod._cvodes_integrator(loop, (0.1, 0.2), tol, 1000)
@@ -575,7 +575,7 @@ def test_cvodes_tolerances_reach_the_solver():
     """Each tolerance reaches CVODES: loosening rtol or atol changes the result (by more than
     1e-10, differently), and both stay near the tight solution (1e-2, relative 1e-3).
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     loop = closed_loop(reference="circle")
     kw = dict(method="cvodes", initial_offset=0.3)
@@ -601,7 +601,7 @@ def test_cvodes_errors_are_told_apart(monkeypatch, text, kind):
     """The step-budget error (by its text, any case) versus any other CVODES failure,
     reported with the last line of CasADi's message (or the exception's repr).
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     loop = closed_loop(reference="line")
 
@@ -632,7 +632,7 @@ def test_a_piece_out_of_steps_is_redone_sample_by_sample(monkeypatch, mode):
     previous one (offsets t_k − t_{k−1}), checked by the monitor, and the budget error
     names the sample where it ran out (or the piece's end).
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     loop = closed_loop(reference="line")
     real, calls = sim_mod._cvodes_piece, []
@@ -664,7 +664,7 @@ def test_cvodes_from_a_reference_starting_at_t0_2(monkeypatch):
     """A table reference from t = 2 s: the run starts at t0 = 2, is cut into 0.5 s pieces
     (2 CVODES calls for 1 s at dt = 0.01) and agrees with solve_ivp on ``loop.f`` (1e-6).
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     from dmeda_ctrl.models.reference import table_reference
 
@@ -691,7 +691,7 @@ def test_cvodes_from_a_reference_starting_at_t0_2(monkeypatch):
 def test_cvodes_checks_the_initial_state():
     """The monitor sees x0 itself: a state beyond the state bound is refused at t0.
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     loop = closed_loop(reference="line")
     x0 = loop.x0()
@@ -703,7 +703,7 @@ def test_cvodes_checks_the_initial_state():
 
 
 def test_jump_times_at_the_start_and_the_end_are_not_inside_the_run():
-    """Written against a mutation-run survivor of models/simulate.py."""
+    """Written against a mutation-run survivor of models/simulation.py."""
     dist = DisturbanceSpec("edges", step(1.0, 0.0, "accel_v") + step(-2.0, 0.3, "accel_v"), True)
     loop = closed_loop(reference="line", disturbance_spec=dist)
     res = simulate(loop, 0.3, 0.01, method="cvodes", initial_offset=0.1, rtol=1e-10, atol=1e-12)
@@ -715,7 +715,7 @@ def test_jump_times_off_the_grid_and_closer_than_dt():
     """Edges at 0.105 and 0.107 s (dt = 0.01): a piece ends between samples, one holds no
     sample at all; the run still equals piecewise solve_ivp (1e-6).
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     dist = DisturbanceSpec("close", step(3.0, 0.105, "accel_v") + step(-3.0, 0.107, "accel_omega"), True)
     loop = closed_loop(reference="line", disturbance_spec=dist)
@@ -728,7 +728,7 @@ def test_wall_time_is_checked_between_pieces_only():
     """A run that needs one piece finishes however small the wall-time limit; with two
     pieces the limit stops it at the first piece's end.
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     loop = closed_loop(reference="line")
     res = simulate(loop, 0.2, 0.01, method="cvodes", wall_time=1e-9)
@@ -740,7 +740,7 @@ def test_wall_time_is_checked_between_pieces_only():
 
 
 def test_a_single_sample_is_one_piece():
-    """Written against a mutation-run survivor of models/simulate.py."""
+    """Written against a mutation-run survivor of models/simulation.py."""
     pieces = sim_mod._pieces(np.array([0.0, 2.0]), [0.0, 2.0], 2.0)
     assert len(pieces) == 1 and pieces[0][0] == 0.0 and list(pieces[0][1]) == [1] and pieces[0][2] == 2.0
 
@@ -749,7 +749,7 @@ def test_cvodes_divergence_after_the_start_is_caught_by_the_monitor():
     """A saturated robot pushed by 1000 m/s² from t = 0.2 s leaves the speed bound: the
     CVODES path raises at the first piece that shows it, not a result.
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     dist = DisturbanceSpec("push", step(1000.0, 0.2, "accel_v"), True)
     loop = closed_loop(reference="line", disturbance_spec=dist, options=ClosedLoopOptions(torque_limit=1.0))
@@ -763,7 +763,7 @@ def test_cvodes_tolerances_are_bad_input_not_a_solver_failure(name, value):
     """Regression: a negative tolerance reached CVODES and came back as a SimulationError
     (exit 1, "CV_ILL_INPUT"); it is bad input (ConfigError, exit 2) naming the argument.
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     loop = closed_loop(reference="line")
     with pytest.raises(ConfigError, match=f"{name} must be"):
@@ -774,7 +774,7 @@ def test_a_piece_holding_exactly_its_size_still_ends_at_the_jump_time():
     """50 samples (0.01 … 0.50 s, the piece size at dt = 0.01) before an edge at 0.505 s:
     the piece must be integrated on to the edge, not stop at its last sample (1e-6).
 
-    Written against a mutation-run survivor of models/simulate.py.
+    Written against a mutation-run survivor of models/simulation.py.
     """
     dist = DisturbanceSpec("late", step(4.0, 0.505, "accel_v"), True)
     loop = closed_loop(reference="line", disturbance_spec=dist)

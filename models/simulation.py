@@ -1,4 +1,4 @@
-"""Simulation of a :class:`~.closed_loop.ClosedLoop`: fast fixed-step RK4 or accurate CVODES.
+"""Simulation of a :class:`~.tracking_loop.ClosedLoop`: fast fixed-step RK4 or accurate CVODES.
 
 Fixed step (``method="rk4"``)
     The compiled, cached chunk simulator of :mod:`.fixed_step`: one classical RK4 step
@@ -41,12 +41,12 @@ from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import require_positive
 from dmeda_ctrl.rng import make_rng
 
-from .closed_loop import ClosedLoop
 from .fixed_step import DELAY_METHODS, FixedStepSimulator, fixed_step_simulator, initial_state, integrate
 from .integrators import rk4_step
 from .metrics import MetricsAccumulator
 from .monitor import DivergenceMonitor, MonitorOptions, divergence_monitor
 from .results import SimulationResult, assemble_result, cached_output_function, output_function, record_result
+from .tracking_loop import ClosedLoop
 
 __all__ = [
     "SimulationResult",
@@ -297,7 +297,7 @@ def simulate(
 
     See Also
     --------
-    dmeda_ctrl.models.closed_loop.closed_loop : Build the loop.
+    dmeda_ctrl.models.tracking_loop.closed_loop : Build the loop.
     dmeda_ctrl.models.batch.simulate_batch : One run per parameter set.
     dmeda_ctrl.fmu.master.cosimulate : The same loop with the plant as an FMU.
 

@@ -1,4 +1,4 @@
-"""The closed loop (``models/closed_loop.py``): assembly, Jacobians, outputs, options, the controller interface."""
+"""The closed loop (``models/tracking_loop.py``): assembly, Jacobians, outputs, options, the controller interface."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ import pytest
 from dmeda_ctrl.config import Config, ESOGains, RobotParameters
 from dmeda_ctrl.errors import ConfigError, ModelError
 from dmeda_ctrl.models.benchmark import PaperLoopConstants, numpy_closed_loop_rhs
-from dmeda_ctrl.models.closed_loop import CLOSED_LOOP_OUTPUTS, ClosedLoopOptions, closed_loop, pade_delay
 from dmeda_ctrl.models.disturbance import acceleration
 from dmeda_ctrl.models.plant import plant_model
 from dmeda_ctrl.models.reference import circle_reference, line_reference
+from dmeda_ctrl.models.tracking_loop import CLOSED_LOOP_OUTPUTS, ClosedLoopOptions, closed_loop, pade_delay
 from dmeda_ctrl.models.velocity import velocity_controller_model
 
 # ---------------------------------------------------------------- plant vs plain NumPy (d = 0 closed form)
@@ -149,7 +149,7 @@ def test_custom_stateful_controller_plugs_in():
     loop = closed_loop(cfg, "line", "constant", pi)
     assert loop.state_names[9:] == ("pi_int_v", "pi_int_omega")
     assert loop.parameter_names[-2:] == ("pi_kp", "pi_ki")
-    from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.simulation import simulate
 
     res = simulate(loop, 15.0, dt=2e-3, initial_offset=0.2)
     assert res.metrics.position_error_final < 0.01
@@ -157,8 +157,8 @@ def test_custom_stateful_controller_plugs_in():
     np.testing.assert_allclose(res.state("pi_int_v")[-1] * 900.0, -res.xt[-1, 0], rtol=0.05)
 
 
-# -- From the mutation run of models/closed_loop.py ------------------------------------------------
-# Tests written against mutants of ``models/closed_loop.py`` that survived (docs/testing.rst).
+# -- From the mutation run of models/tracking_loop.py ------------------------------------------------
+# Tests written against mutants of ``models/tracking_loop.py`` that survived (docs/testing.rst).
 #
 # The independent path is a NumPy closed loop written here from the equations of the
 # module docstring (DME-DA on the circle, Kanayama law, linear ESO, plant with ε_d and
@@ -246,7 +246,7 @@ def test_noisy_model_matches_numpy_with_multiplicative_noise():
     """``y = V ⊙ (1 + n)`` enters the command rate, the controller and the ESO, not the
     plant; ``f`` is ``f_noisy`` at n = 0.
 
-    Written against a mutation-run survivor of models/closed_loop.py.
+    Written against a mutation-run survivor of models/tracking_loop.py.
     """
     loop = _loop()
     for t, x, rng in _states(loop, 8, 11):
@@ -262,7 +262,7 @@ def test_noisy_model_matches_numpy_with_multiplicative_noise():
 
 
 def test_eso_switched_off_feeds_zeros_but_the_observer_still_runs():
-    """Written against a mutation-run survivor of models/closed_loop.py."""
+    """Written against a mutation-run survivor of models/tracking_loop.py."""
     loop = _loop(use_eso=False)
     for t, x, _ in _states(loop, 5, 12):
         np.testing.assert_allclose(loop.rhs(x, t), _numpy(t, x, use_eso=False)[0], **TOL)
@@ -270,7 +270,7 @@ def test_eso_switched_off_feeds_zeros_but_the_observer_still_runs():
 
 
 def test_torque_limit_saturates_both_signs_before_plant_and_eso():
-    """Written against a mutation-run survivor of models/closed_loop.py."""
+    """Written against a mutation-run survivor of models/tracking_loop.py."""
     lim = 600.0
     loop = _loop(torque_limit=lim)
     raw = []
@@ -290,7 +290,7 @@ def test_core_with_the_torque_cut_open(eso_input):
     """``core(x, t, p, n, τ_applied) -> (ẋ, τ_commanded)``: the plant gets the given torque,
     the ESO the commanded or the applied one.
 
-    Written against a mutation-run survivor of models/closed_loop.py.
+    Written against a mutation-run survivor of models/tracking_loop.py.
     """
     loop = _loop(delay=0.05, eso_input=eso_input)
     assert loop.delay_width == 2 and loop.n_core == 9 and loop.n_states == 13
@@ -310,7 +310,7 @@ def test_core_with_the_kinematic_command_cut_open():
     """``delay_signal="command"``: the velocity controller gets ``(V_c, V̇_c)`` from
     ``delayed_in``; ``delayed_out`` is the kinematic law's command.
 
-    Written against a mutation-run survivor of models/closed_loop.py.
+    Written against a mutation-run survivor of models/tracking_loop.py.
     """
     loop = _loop(delay=0.05, delay_signal="command")
     assert loop.delay_width == 4 and loop.n_states == 9 + 8
@@ -329,7 +329,7 @@ def test_pade_model_closed_forms(order, signal):
     """``f`` with the Padé states: order 1 ``y = 2ξ − u``, ``ξ̇ = 2(u − ξ)/T``; order 2
     ``y = u − T ξ̇``, ``ξ̈ = 12 (u − ξ − T ξ̇/2)/T²`` per channel (channels in order).
 
-    Written against a mutation-run survivor of models/closed_loop.py.
+    Written against a mutation-run survivor of models/tracking_loop.py.
     """
     T = 0.08
     loop = _loop(delay=T, pade_order=order, delay_signal=signal)
@@ -355,7 +355,7 @@ def test_x0_pose_and_a_constant_delay_history(order, signal):
     ESO at ``z1 = V``, ``z2 = 0``; the Padé states at the steady state of the delayed
     signal (ẋ_delay = 0 and applied = commanded).
 
-    Written against a mutation-run survivor of models/closed_loop.py.
+    Written against a mutation-run survivor of models/tracking_loop.py.
     """
     ref = line_reference(speed=0.7, heading=0.6, start=(1.0, 2.0))
     loop = closed_loop(
@@ -380,7 +380,7 @@ def test_x0_pose_and_a_constant_delay_history(order, signal):
 
 
 def test_defaults_of_rhs_and_delayed_output_are_t0_and_p0():
-    """Written against a mutation-run survivor of models/closed_loop.py."""
+    """Written against a mutation-run survivor of models/tracking_loop.py."""
     loop = _loop(delay=0.05)
     x = loop.x0(0.2)
     x[3] += 0.3  # V ≠ V_c, so that kv matters
@@ -394,7 +394,7 @@ def test_defaults_of_rhs_and_delayed_output_are_t0_and_p0():
 
 
 def test_options_accept_each_valid_value_and_refuse_others():
-    """Written against a mutation-run survivor of models/closed_loop.py."""
+    """Written against a mutation-run survivor of models/tracking_loop.py."""
     for order in (1, 2):
         assert ClosedLoopOptions(pade_order=order).pade_order == order
     for order in (0, 3):
@@ -415,7 +415,7 @@ def test_options_accept_each_valid_value_and_refuse_others():
 def test_disturbance_and_reference_arguments():
     """A bare profile acts on top of ε_d; a name is looked up; a string reference works.
 
-    Written against a mutation-run survivor of models/closed_loop.py.
+    Written against a mutation-run survivor of models/tracking_loop.py.
     """
     base = closed_loop(CONFIG, circle_reference(), "constant")
     prof = closed_loop(CONFIG, circle_reference(), acceleration(0.7, "accel_v"))
@@ -435,7 +435,7 @@ def test_disturbance_and_reference_arguments():
 
 
 def test_controller_names_clashing_with_the_loop_are_refused():
-    """Written against a mutation-run survivor of models/closed_loop.py."""
+    """Written against a mutation-run survivor of models/tracking_loop.py."""
     clash = velocity_controller_model("clash", lambda xc, y, vc, dvc, z, k: (y, xc), state_names=("x", "y2"))
     with pytest.raises(ModelError, match="controller 'clash': its state or parameter names clash"):
         closed_loop(CONFIG, "line", "constant", clash)
@@ -445,7 +445,7 @@ def test_repr_is_short():
     """The repr names the Functions, the state layout and the options, not the parameter
     layout, reference, disturbance, controller or config (``field(repr=False)``).
 
-    Written against a mutation-run survivor of models/closed_loop.py.
+    Written against a mutation-run survivor of models/tracking_loop.py.
     """
     text = repr(_loop())
     assert text.startswith("ClosedLoop(f=Function(closed_loop:") and "options=ClosedLoopOptions(" in text
@@ -457,7 +457,7 @@ def test_defaults_are_the_circle_and_dme_da_by_name():
     """No reference: the default circle (starts at (0, −R) heading +x with (v_r, ω_r) =
     (0.5, 0.25)); a controller given by its registry name is the default one.
 
-    Written against a mutation-run survivor of models/closed_loop.py.
+    Written against a mutation-run survivor of models/tracking_loop.py.
     """
     loop = closed_loop(CONFIG)
     np.testing.assert_allclose(loop.x0(), [0.0, -2.0, 0.0, 0.5, 0.25, 0.5, 0.25, 0.0, 0.0], atol=1e-12)

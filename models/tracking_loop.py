@@ -27,7 +27,7 @@ kinematic command with ``delay_signal="command"``) the continuous model uses a
 Padé approximant of ``e^{−sT}`` per delayed channel (order ``options.pade_order``; order 2:
 ``ξ̈ b + ξ̇ a + ξ = τ``, ``τ_applied = τ − 2a ξ̇``, ``a = T/2``, ``b = T²/12``), while the
 fixed-step simulator can instead apply the exact delay with a shift register on
-:attr:`ClosedLoop.core` (see :mod:`.simulate`).  Measurement noise enters through the extra
+:attr:`ClosedLoop.core` (see :mod:`.simulation`).  Measurement noise enters through the extra
 ``noise`` input (2, multiplicative factors) of :attr:`ClosedLoop.f_noisy`; ``f`` has it at 0.
 """
 
@@ -42,7 +42,7 @@ import numpy as np
 
 from dmeda_ctrl.config import POSITIVE_MINIMUM, Config, ESOGains, KinematicGains, default_config
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.layout import Layout, layout
+from dmeda_ctrl.layouts import Layout, layout
 from dmeda_ctrl.options import require_finite, require_nonnegative, require_positive
 from dmeda_ctrl.reference_table import REFERENCE_LAYOUT
 
@@ -673,7 +673,7 @@ def closed_loop(
 
     See Also
     --------
-    dmeda_ctrl.models.simulate.simulate : Simulate the loop.
+    dmeda_ctrl.models.simulation.simulate : Simulate the loop.
     dmeda_ctrl.models.batch.simulate_batch : Many parameter sets at once.
     dmeda_ctrl.fmu.export.export_closed_loop_fmu : The loop as one FMU.
 

@@ -1,4 +1,4 @@
-"""dmeda_ctrl.termination: the one stopping rule of planners and optimisers."""
+"""dmeda_ctrl.terminations: the one stopping rule of planners and optimisers."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.termination import Stagnation, Termination, termination
+from dmeda_ctrl.terminations import Stagnation, Termination, termination
 
 _LIMIT = st.none() | st.integers(1, 50)
 

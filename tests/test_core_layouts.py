@@ -1,4 +1,4 @@
-"""dmeda_ctrl.layout: named signal layouts (names <-> indices/slices <-> units)."""
+"""dmeda_ctrl.layouts: named signal layouts (names <-> indices/slices <-> units)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.layout import Layout, Signal, layout
+from dmeda_ctrl.layouts import Layout, Signal, layout
 
 _IDENT = st.from_regex(r"[a-z][a-z0-9_]{0,6}", fullmatch=True)
 
