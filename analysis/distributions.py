@@ -144,6 +144,7 @@ class Distribution:
         Returns
         -------
         float
+            In (0, 1]: the normal's mass between the truncation bounds; 1.0 for the other kinds.
         """
         if self.kind != "truncnormal":
             return 1.0

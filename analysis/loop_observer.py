@@ -141,6 +141,7 @@ class LoopObserverRow:
         Returns
         -------
         dict
+            The row's fields with ``beta`` as a list and ``admissible`` (JSON-ready).
         """
         return {**asdict(self), "beta": list(self.beta), "admissible": self.admissible}
 
@@ -190,6 +191,8 @@ class LoopObserverStudy:
         Returns
         -------
         dict
+            ``available``, the settings, criteria and rows of the sweep and the recommendation;
+            ``{"available": False, "reason": ...}`` when the loop cannot be swept.
         """
         if not self.available:
             return {"available": False, "reason": self.reason}
@@ -216,6 +219,7 @@ def observer_study_unavailable(ml: ModelLoop) -> str:
     Returns
     -------
     str
+        The reason in words, ``""`` when the sweep is possible.
     """
     if ml.is_robot:
         return "the robot's observer study is dmeda_ctrl.analysis.report's"

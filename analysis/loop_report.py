@@ -379,6 +379,8 @@ def build_loop_report(
     Returns
     -------
     LoopReport
+        The analysis, observer study, responses, figures and summary of the report (no
+        file is written: :func:`write_loop_report` writes them).
 
     Raises
     ------

@@ -95,6 +95,8 @@ class ResponseComparison:
         Returns
         -------
         dict
+            Name, title, amplitude, status, reason, duration [s], sample count, the largest
+            difference to the linear prediction and the peak deviation.
         """
         return {
             "name": self.name,

@@ -116,6 +116,7 @@ class ModelLoopSpec:
         Returns
         -------
         SweepLoop
+            The resolved loop, its parameter layout and nominal vector, cached per recipe.
         """
         with _LOOPS_LOCK:
             loop = _LOOPS.get(self)
@@ -156,6 +157,7 @@ class ModelLoopSpec:
         Returns
         -------
         BatchResult
+            One entry per row of *params*: metrics, divergence flag and reason, seeds.
         """
         return simulate_loop_batch(
             self.build().ml,
@@ -191,6 +193,7 @@ class ModelLoopSpec:
         Returns
         -------
         dict
+            ``model``, ``setpoint`` and ``disturbance`` of the recipe.
         """
         return {"model": self.build().ml.name, "setpoint": self.setpoint, "disturbance": self.disturbance}
 
@@ -211,6 +214,7 @@ class ModelLoopSpec:
         Returns
         -------
         list of (int, LoopSimulation)
+            ``(index, run)`` for each index of *order* whose run does not diverge, in *order*.
         """
         import dataclasses
 

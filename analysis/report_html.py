@@ -105,6 +105,7 @@ def fmt(x: Any, digits: int = 4) -> str:
     Returns
     -------
     str
+        The cell's text (``yes``/``no`` for Booleans, ``a + bj`` for complex numbers).
     """
     if x is None:
         return "—"
@@ -134,6 +135,7 @@ def small(x: float, floor: float = 1e-9) -> str:
     Returns
     -------
     str
+        ``< floor`` below *floor* in magnitude, else the value to 3 significant digits.
     """
     return f"< {floor:g}" if abs(float(x)) < floor else fmt(x, 3)
 
@@ -148,6 +150,7 @@ def pole_text(poles: Any) -> str:
     Returns
     -------
     str
+        The poles separated by commas; a real pole without an imaginary part.
     """
     out = []
     poles = np.asarray(poles, dtype=complex)
@@ -170,6 +173,7 @@ def render(template: str, context: Mapping[str, Any]) -> str:
     Returns
     -------
     str
+        The rendered HTML.
     """
     env = jinja2.Environment(
         loader=jinja2.PackageLoader("dmeda_ctrl.analysis", "templates"),
@@ -210,6 +214,7 @@ def write_html_report(
     Returns
     -------
     ReportResult
+        Paths of ``report.html`` and every file written, the summary and the wall time [s].
 
     Raises
     ------

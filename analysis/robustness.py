@@ -234,6 +234,7 @@ class LoopSpec:
         Returns
         -------
         BatchResult
+            One entry per row of *params*: metrics, divergence flag and reason, seeds.
         """
         loop = self.build()
         noisy = loop.options.noise > 0
@@ -255,6 +256,7 @@ class LoopSpec:
         Returns
         -------
         dict
+            ``controller``, ``reference`` and ``disturbance`` of the loop.
         """
         return {"controller": self.controller, "reference": self.reference, "disturbance": self.disturbance}
 

@@ -100,6 +100,7 @@ class LoopRecipe(Protocol):
         Returns
         -------
         BatchResult
+            One entry per row of *params*: metrics, divergence flag and reason, seeds.
         """
         ...
 
@@ -109,6 +110,7 @@ class LoopRecipe(Protocol):
         Returns
         -------
         dict
+            Names and values of the recipe's settings (JSON-ready).
         """
         ...
 

@@ -98,6 +98,7 @@ class SampledLoop:
         Returns
         -------
         (ndarray, ndarray, ndarray)
+            Discrete state-space matrices of ``L`` over one period (``x[k+1] = A x[k] + B u_p[k]``).
         """
         nx, ns = self.Phi.shape[0], self.Ac.shape[0]
         A = np.block([[self.Phi, np.zeros((nx, ns))], [self.By @ self.Cp, self.Ac]])
@@ -111,6 +112,8 @@ class SampledLoop:
         Returns
         -------
         ndarray
+            ``A − B C``; the sampled loop is stable iff its eigenvalues lie inside the unit
+            circle.
         """
         A, B, C = self.matrices()
         return A - B @ C
@@ -126,6 +129,7 @@ class SampledLoop:
         Returns
         -------
         ndarray of complex
+            ``L`` at each frequency of *omega* [rad/s], same shape as *omega*.
         """
         w = np.atleast_1d(np.asarray(omega, dtype=float))
         z = np.exp(1j * w * self.period)[:, None, None]
@@ -172,6 +176,8 @@ def sampled_loop(
     Returns
     -------
     SampledLoop
+        The plant's zero-order-hold model ``(Φ, Γ)``, the discrete controller's matrices
+        and the state names.
 
     Raises
     ------
@@ -379,6 +385,7 @@ class SampledLoopAnalysis:
         Returns
         -------
         dict
+            The keys of the continuous analysis (poles, verdict, margins) plus ``sampling``.
         """
         s = self.poles_s
         fin = np.isfinite(s.real)

@@ -37,6 +37,7 @@ def zoh_matrices(A: Any, B: Any, period: float) -> tuple[np.ndarray, np.ndarray]
     Returns
     -------
     (ndarray, ndarray)
+        ``(Φ, Γ)``: Φ of the shape of *A*, Γ of the shape of *B*.
     """
     A, B = np.atleast_2d(np.asarray(A, dtype=float)), np.atleast_2d(np.asarray(B, dtype=float))
     n, m = B.shape

@@ -100,6 +100,8 @@ class ContinuousBlocks:
         Returns
         -------
         ndarray (K, nx, 1)
+            ``x_p(jω)`` per frequency of *omega* [rad/s] for a unit input: shape
+            ``(len(omega), n_x, 1)``.
         """
         w = np.asarray(omega, dtype=float).ravel()
         n = self.Ap.shape[0]
@@ -120,6 +122,7 @@ class ContinuousBlocks:
         Returns
         -------
         ndarray of complex
+            ``L(jω)`` at each frequency of *omega* [rad/s], shape ``(len(omega),)``.
         """
         w = np.asarray(omega, dtype=float).ravel()
         n = self.Azz.shape[0]
@@ -140,6 +143,7 @@ def continuous_blocks(ml: ModelLoop, sl: SampledLoop) -> ContinuousBlocks:
     Returns
     -------
     ContinuousBlocks
+        The plant and controller blocks whose frequency responses give ``L(jω)``.
     """
     return ContinuousBlocks(ml, sl)
 
@@ -251,6 +255,8 @@ class SamplingRow:
         Returns
         -------
         bool
+            True if the sampled loop is stable, its observer has margin and the phase loss
+            is finite and at most *max_loss* degrees.
         """
         return bool(
             self.stable
@@ -265,6 +271,7 @@ class SamplingRow:
         Returns
         -------
         dict
+            The row's fields by name (JSON-ready).
         """
         from .stability_analysis import gain_margin_json
 
@@ -333,6 +340,7 @@ class SamplingSweep:
         Returns
         -------
         tuple of SamplingRow
+            Empty if *method* was not swept.
         """
         return tuple(r for r in self.rows if r.method == method)
 
@@ -395,6 +403,7 @@ class SamplingSweep:
         Returns
         -------
         dict
+            Model, form, periods, the continuous margins, every row and the recommendation.
         """
         per = {}
         for m in self.methods:
@@ -443,6 +452,7 @@ def default_periods(ml: ModelLoop, n: int = 13) -> np.ndarray:
     Returns
     -------
     ndarray
+        *n* periods [s], increasing.
     """
     w = _bandwidth(ml)
     w = w if math.isfinite(w) else 5.0 * float(ml.loop.controller_bandwidth)
@@ -491,6 +501,8 @@ def sampling_sweep(
     Returns
     -------
     SamplingSweep
+        One row per period and method and the continuous phase margin; the recommended
+        period per method is :meth:`SamplingSweep.recommended_period`.
 
     Raises
     ------
@@ -565,6 +577,7 @@ def sampling_figure(sweep: SamplingSweep) -> Any:
     Returns
     -------
     matplotlib.figure.Figure
+        A new figure (not saved; close it after use).
     """
     from matplotlib.figure import Figure
 

@@ -283,6 +283,7 @@ def numba_subfolders() -> tuple[str, ...]:
     Returns
     -------
     tuple of str
+        Folder names (not paths), one per source folder of a kernel.
     """
     names = []
     for package in _NUMBA_PACKAGES:
@@ -453,6 +454,8 @@ def cache_info() -> CacheInfo:
     Returns
     -------
     CacheInfo
+        The cache root, one entry per kind (:data:`CACHE_KINDS` order) and numba's cache
+        folder.
     """
     root = cache_root()
     entries = []
@@ -526,6 +529,8 @@ def clear_cache(kinds: Sequence[str] | None = None) -> ClearResult:
     Returns
     -------
     ClearResult
+        The root, the kinds cleared, and the number and total size [bytes] of the files
+        removed.
     """
     chosen = tuple(CACHE_KINDS if kinds is None else dict.fromkeys(_check_kind(k) for k in kinds))
     root = cache_root()

@@ -127,6 +127,7 @@ class ArgumentParser(argparse.ArgumentParser):
         Returns
         -------
         NoReturn
+            Never returns: raises :class:`SystemExit` with status 2.
         """
         self.exit(EXIT_USAGE, f"{self.prog}: error: {' '.join(message.split())}\n")
 
@@ -166,6 +167,7 @@ def nonnegative_int(text: str) -> int:
     Returns
     -------
     int
+        The value; a bad one raises ``argparse.ArgumentTypeError`` naming it.
     """
     return _int_type(text, 0, "non-negative integer")
 
@@ -181,6 +183,7 @@ def positive_int(text: str) -> int:
     Returns
     -------
     int
+        The value; a bad one raises ``argparse.ArgumentTypeError`` naming it.
     """
     return _int_type(text, 1, "positive integer")
 
@@ -206,6 +209,7 @@ def finite_float(text: str) -> float:
     Returns
     -------
     float
+        The value; NaN, ±inf or no number raises ``argparse.ArgumentTypeError``.
     """
     return _float_type(text, "finite number", lambda v: True)
 
@@ -221,6 +225,7 @@ def nonnegative_float(text: str) -> float:
     Returns
     -------
     float
+        The value; a bad one raises ``argparse.ArgumentTypeError`` naming it.
     """
     return _float_type(text, "finite number >= 0", lambda v: v >= 0)
 
@@ -236,6 +241,7 @@ def positive_float(text: str) -> float:
     Returns
     -------
     float
+        The value; a bad one raises ``argparse.ArgumentTypeError`` naming it.
     """
     return _float_type(text, "finite number > 0", lambda v: v > 0)
 
@@ -253,6 +259,7 @@ def parse_point(text: str, name: str = "point") -> tuple[int, ...]:
     Returns
     -------
     tuple of int
+        Two or three grid coordinates (x, y[, z]).
     """
     parts = [p.strip() for p in text.split(",")]
     if len(parts) not in (2, 3):
@@ -285,6 +292,7 @@ def add_output_file(parser: argparse.ArgumentParser, *flags: str, **kwargs: Any)
     Returns
     -------
     argparse.Action
+        The option's action, tagged as an output.
     """
     return _tag(parser, _OUTPUT_TAG, parser.add_argument(*flags, **kwargs))
 
@@ -304,6 +312,7 @@ def add_input_file(parser: argparse.ArgumentParser, *flags: str, **kwargs: Any) 
     Returns
     -------
     argparse.Action
+        The argument's action, tagged as an input.
     """
     return _tag(parser, _INPUT_TAG, parser.add_argument(*flags, **kwargs))
 
@@ -383,6 +392,7 @@ def build_parser() -> ArgumentParser:
     Returns
     -------
     ArgumentParser
+        The parser; after parsing, ``args._run`` is the chosen subcommand's ``run``.
     """
     common = _common_options()
     parser = ArgumentParser(

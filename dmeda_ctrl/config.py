@@ -172,6 +172,7 @@ class RobotParameters:
         Returns
         -------
         RobotParameters
+            The parameters the vector holds (order of :data:`ROBOT_PARAMETER_LAYOUT`).
         """
         d = ROBOT_PARAMETER_LAYOUT.as_dict(values)
         return cls(

@@ -154,6 +154,8 @@ class Layout:
         Returns
         -------
         Layout
+            The signals of the positional parts, then of the keyword ones; each part is a
+            group, named by its own name (positional) or its keyword.
         """
         items = [(p.name, p) for p in parts] + list(named.items())
         signals: list[Signal] = []

@@ -292,6 +292,8 @@ class ReferenceTable:
         Returns
         -------
         ReferenceTable
+            The validated table; a malformed mapping raises
+            :class:`~dmeda_ctrl.errors.ReferenceFileError` naming *where*.
 
         Raises
         ------

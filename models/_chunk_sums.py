@@ -149,6 +149,7 @@ def sums_kernel() -> Callable[..., int] | None:
     Returns
     -------
     ctypes function or None
+        The kernel (cached for the process), or None if it is unavailable.
     """
     with _LOCK:
         if not _KERNEL:
@@ -219,6 +220,7 @@ def native_sums(
     Returns
     -------
     ndarray (len(SUMS),)
+        The sums in :data:`SUMS` order, equal to :func:`numpy_sums`' up to rounding.
 
     Raises
     ------
@@ -299,6 +301,7 @@ def numpy_sums(
     Returns
     -------
     ndarray (len(SUMS),)
+        The sums in :data:`SUMS` order.
     """
     out = np.zeros(len(SUMS))
     ex, ey, eth = errors[:, 0], errors[:, 1], errors[:, 2]

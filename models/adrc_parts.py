@@ -113,6 +113,8 @@ def controller_alone(
     Returns
     -------
     ControllerAlone
+        The controller as an ``ode`` with named states, inputs (the measured output
+        first) and outputs.
 
     Raises
     ------

@@ -168,6 +168,7 @@ def map_poles(poles: np.ndarray, period: float, method: str) -> np.ndarray:
     Returns
     -------
     ndarray of complex
+        The discrete poles, same shape as *poles*.
     """
     s = np.asarray(poles, dtype=complex) * float(period)
     if method == "zoh":
@@ -227,6 +228,7 @@ def schur_stable(matrix: np.ndarray) -> bool:
     Returns
     -------
     bool
+        True if the spectral radius is below 1 (exactly), False otherwise.
     """
     a = _rational_polynomial(matrix)
     while len(a) > 1:
@@ -282,6 +284,7 @@ class DiscreteESO:
         Returns
         -------
         ndarray (n, n)
+            Square of the observer's order; the error converges iff it is Schur stable.
         """
         LC = np.outer(self.L, self.C[0])
         if self.form == "current":
@@ -306,6 +309,7 @@ class DiscreteESO:
         Returns
         -------
         ndarray (n + 1,)
+            Monic coefficients, highest power first.
         """
         return exact_characteristic_polynomial(self.error_matrix())
 
@@ -315,6 +319,7 @@ class DiscreteESO:
         Returns
         -------
         ndarray (n + 1,)
+            Monic coefficients, highest power first.
         """
         return _target_polynomial(self.target_poles)
 
@@ -397,6 +402,7 @@ def discretise_eso(
     Returns
     -------
     DiscreteESO
+        Φ, Γ, the observer gain, C, the period and settings, and the target error poles.
 
     Raises
     ------

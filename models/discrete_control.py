@@ -143,6 +143,7 @@ class DiscreteController:
         Returns
         -------
         ndarray
+            The full controller state vector (length :attr:`n_state`).
         """
         zv = np.asarray(z, dtype=float).ravel()
         if zv.size != self.observer.order:
@@ -187,6 +188,7 @@ class DiscreteController:
         Returns
         -------
         list of str
+            Plain text lines: the design, gains and limits.
         """
         obs, o = self.observer, self.options
         limits = ", ".join(
@@ -305,6 +307,7 @@ def discretise(
     Returns
     -------
     DiscreteController
+        The step function ``ctrl_step``, its observer, gains, limits and initial state.
 
     Raises
     ------

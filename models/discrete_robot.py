@@ -92,6 +92,7 @@ class DiscreteDmeDa:
         Returns
         -------
         list of str
+            Plain text lines: the design, gains and limits.
         """
         o, c = self.observers[0], self.config
         return [
@@ -148,6 +149,7 @@ def discretise_dme_da(
     Returns
     -------
     DiscreteDmeDa
+        The step function, its two observers (v, ω), limits and initial state.
 
     Raises
     ------

@@ -115,6 +115,7 @@ class BufferedFunction:
         Returns
         -------
         list of ndarray
+            The output buffers, overwritten by the next call.
         """
         self._eval()
         return self.res

@@ -81,6 +81,7 @@ class StepMetrics:
         Returns
         -------
         dict
+            Every metric by field name (JSON-ready floats).
         """
         return dataclasses.asdict(self)
 
@@ -150,6 +151,8 @@ def step_metrics(
     Returns
     -------
     StepMetrics
+        Rise and settling time [s] and overshoot [%] (None if not reached), IAE, ITAE,
+        final error, control effort and the ESO errors (None without an ESO).
 
     Raises
     ------

@@ -119,6 +119,7 @@ class InputDisturbance:
         Returns
         -------
         InputDisturbance
+            The disturbance; a malformed *spec* raises :class:`~dmeda_ctrl.errors.ModelError`.
 
         Raises
         ------
@@ -142,6 +143,7 @@ class InputDisturbance:
         Returns
         -------
         DisturbancePart
+            A step, square wave or sine of :attr:`amplitude` starting at t = 0.
         """
         if self.kind == "sine":
             return DisturbancePart("sine", 0, self.amplitude, frequency_hz=1.0 / float(self.period or 1.0))
@@ -230,6 +232,7 @@ class LoopSimulation:
         Returns
         -------
         dict
+            Arrays of one value per sample, ``time`` first.
         """
         blocks = [self.states, self.outputs, self.inputs]
         if self.disturbance is not None:
@@ -247,6 +250,7 @@ class LoopSimulation:
         Returns
         -------
         Path
+            *path*.
         """
         cols = self.columns()
         with atomic_path(path) as tmp:
@@ -271,6 +275,7 @@ class LoopSimulation:
         Returns
         -------
         matplotlib.figure.Figure
+            The figure (saved to *path* if given).
         """
         from .plots import _new_figure, save_figure  # matplotlib loads only when a figure is drawn
 
@@ -308,6 +313,7 @@ class LoopSimulation:
         Returns
         -------
         dict
+            The step metrics, the run's settings and ``final_state`` by name.
         """
         final = {n: float(v) for n, v in zip(self.meta["state_names"], self.states[-1])}
         meta = {k: v for k, v in self.meta.items() if k != "state_names"}
@@ -432,6 +438,7 @@ def simulate_loop(
     Returns
     -------
     LoopSimulation
+        The checked run's signals by name and its step metrics.
 
     Raises
     ------
@@ -495,6 +502,7 @@ class PreparedRun:
         Returns
         -------
         LoopSimulation
+            The checked run's signals and metrics (a diverged run raises instead).
 
         Raises
         ------
@@ -538,6 +546,7 @@ def prepare_loop_run(
     Returns
     -------
     PreparedRun
+        The compiled integrator, time grid, initial state and checks of the run.
     """
     steps, h = check_times(ml, duration, dt)
     opts = options or MonitorOptions()
@@ -613,6 +622,7 @@ def loop_result(
     Returns
     -------
     LoopSimulation
+        The run's signals by name and its step metrics.
 
     Raises
     ------

@@ -580,6 +580,7 @@ class MetricsAccumulator:
         Returns
         -------
         TrackingMetrics
+            Equal to :func:`tracking_metrics` on the concatenated samples up to rounding.
         """
         s = self._s
         if s["ep"].count == 0:

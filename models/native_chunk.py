@@ -219,10 +219,6 @@ class NativeChunk:
         steps : int, optional
             Steps to run, at most M (default M); the arrays keep the stride M.
 
-        Returns
-        -------
-        None
-
         Raises
         ------
         ModelError
@@ -307,6 +303,7 @@ class NativeChunk:
         Returns
         -------
         ctypes array
+            Zero-filled, at least one element long.
         """
         return (_POINTER * max(1, n))()
 

@@ -463,6 +463,7 @@ def needed_window(t0: float, span: float) -> tuple[float, float]:
     Returns
     -------
     tuple of float
+        ``(start, end)`` [s] of the samples the run reads.
     """
     span = require_positive("span", span)
     rel, absolute = SPAN_MARGIN

@@ -175,6 +175,7 @@ def sampled_robot_result(
     Returns
     -------
     SimulationResult
+        The run at the controller's sampling instants (the module text lists the columns).
 
     Raises
     ------

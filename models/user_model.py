@@ -358,6 +358,7 @@ class ControllerSpec:
         Returns
         -------
         ControllerSpec
+            Settings the table leaves out keep their defaults (None; ``kind`` ``"adrc"``).
         """
         valid = [f.name for f in dataclasses.fields(cls)]
         for key in mapping:

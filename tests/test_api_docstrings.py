@@ -3,8 +3,9 @@ planners' entry points carry examples.
 
 Every name in a module's ``__all__`` that is a function or class defined in that module is
 checked: every parameter is annotated and listed under ``Parameters``; a function that
-returns something has a ``Returns`` (or ``Yields``) section; public methods of public classes
-likewise.  Modules still to be converted are listed in :data:`PENDING`; the list only shrinks.
+returns something has a ``Returns`` (or ``Yields``) section whose every entry says something
+the type does not (meaning, units, shape, when None) — a bare type line is refused; public
+methods of public classes likewise.  Modules still to be converted are listed in :data:`PENDING`; the list only shrinks.
 
 The examples themselves run in ``test_core_doctests.py``.
 """
@@ -82,6 +83,9 @@ def _problems(qualname: str, fn) -> list[str]:
         and not isinstance(inspect.getattr_static(fn, "__wrapped__", None), property)
     ):
         out.append(f"{qualname}: no Returns section")
+    bare = [e.type or e.name for e in doc["Returns"] + doc["Yields"] if not "".join(e.desc).strip()]
+    if bare:
+        out.append(f"{qualname}: Returns only repeats the type ({bare[0]}): say what the value means")
     return out
 
 
@@ -129,3 +133,37 @@ def test_the_planners_entry_points_have_examples():
     finder = doctest.DocTestFinder(recurse=False)
     missing = [f.__qualname__ for f in entry_points if not any(t.examples for t in finder.find(f))]
     assert not missing, f"no example in: {', '.join(missing)}"
+
+
+def test_a_returns_section_that_only_repeats_the_type_is_refused():
+    def bare(x: int) -> int:
+        """Twice *x*.
+
+        Parameters
+        ----------
+        x : int
+            A number.
+
+        Returns
+        -------
+        int
+        """
+        return 2 * x
+
+    def described(x: int) -> int:
+        """Twice *x*.
+
+        Parameters
+        ----------
+        x : int
+            A number.
+
+        Returns
+        -------
+        int
+            ``2 x``, even.
+        """
+        return 2 * x
+
+    assert _problems("bare", bare) == ["bare: Returns only repeats the type (int): say what the value means"]
+    assert _problems("described", described) == []

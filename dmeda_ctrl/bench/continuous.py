@@ -388,6 +388,7 @@ def format_table1(data: dict[str, Any]) -> str:
     Returns
     -------
     str
+        Aligned lines of text, one per row (no trailing newline).
     """
     lines = [
         f"Table 1 (D={data['protocol']['dim']}, {data['protocol']['iterations']} it x "

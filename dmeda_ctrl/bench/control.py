@@ -89,6 +89,8 @@ def scenario_settings(name: str, quick: bool) -> dict[str, Any]:
     Returns
     -------
     dict
+        A copy of the scenario with ``duration`` [s] set and ``noise``, ``delay``,
+        ``at_rest``, ``delay_aware`` defaulted.
     """
     s = dict(SCENARIOS[name])
     s["duration"] = s.pop("quick") if quick else s["duration"]
@@ -146,6 +148,7 @@ def estimate_series(column: str, loop: Any, result: Any) -> np.ndarray:
     Returns
     -------
     ndarray (N, 2)
+        One row per sample of *result*, columns the v and ω channels.
     """
     from dmeda_ctrl.models.baselines import controller_disturbance_estimate
 

@@ -47,6 +47,7 @@ def codegen(ctx: BenchContext) -> ExperimentResult:
     Returns
     -------
     ExperimentResult
+        Its tables, figures, raw runs and verdicts (``codegen``).
     """
     from dmeda_ctrl.models.codegen_benchmark import codegen_benchmark
 

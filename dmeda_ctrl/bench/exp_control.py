@@ -60,6 +60,7 @@ def fig9(ctx: BenchContext) -> ExperimentResult:
     Returns
     -------
     ExperimentResult
+        Its tables, figures, raw runs and verdicts (``fig9``).
     """
     runs = _figure_runs(ctx, ("fig9_line", "fig9_circle"), "fig9", 10)
     by = {(r["scenario"], r["controller"]): r for r in runs}
@@ -126,6 +127,7 @@ def fig10(ctx: BenchContext) -> ExperimentResult:
     Returns
     -------
     ExperimentResult
+        Its tables, figures, raw runs and verdicts (``fig10``).
     """
     runs = _figure_runs(ctx, ("fig10_square",), "fig10", 50)
     rows = []
@@ -187,6 +189,7 @@ def fig11(ctx: BenchContext) -> ExperimentResult:
     Returns
     -------
     ExperimentResult
+        Its tables, figures, raw runs and verdicts (``fig11``).
     """
     runs = _figure_runs(ctx, ("fig11_velocity",), "fig11", 10)
     rows = []

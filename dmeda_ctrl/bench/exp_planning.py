@@ -46,6 +46,7 @@ def table1(ctx: BenchContext) -> ExperimentResult:
     Returns
     -------
     ExperimentResult
+        Its tables, raw runs and verdicts (``table1``).
     """
     data = _call(
         ctx,
@@ -123,6 +124,7 @@ def fig7(ctx: BenchContext) -> ExperimentResult:
     Returns
     -------
     ExperimentResult
+        Its tables, figures, raw runs and verdicts (``fig7``).
     """
     from dmeda_ctrl.bench.continuous import plot_convergence
 
@@ -320,6 +322,7 @@ def speed(ctx: BenchContext) -> ExperimentResult:
     Returns
     -------
     ExperimentResult
+        Its tables and raw timings (``speed``).
     """
     data = _call(ctx, "dmeda_ctrl.models.benchmark:speed_benchmark", "speed", quick=ctx.quick)
     sweep = _call(
@@ -362,6 +365,8 @@ def fmu(ctx: BenchContext) -> ExperimentResult:
     Returns
     -------
     ExperimentResult
+        Its tables and raw timings (``fmu``); only a note if the FMU benchmark cannot be
+        imported.
     """
     try:
         importlib.import_module("dmeda_ctrl.fmu.benchmark")

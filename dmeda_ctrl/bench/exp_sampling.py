@@ -124,6 +124,7 @@ def sampling(ctx: BenchContext) -> ExperimentResult:
     Returns
     -------
     ExperimentResult
+        Its tables, raw rows and verdicts (``sampling``).
     """
     data = call_task(
         ctx.executor, "dmeda_ctrl.bench.exp_sampling:sampling_targets", "sampling", quick=ctx.quick

@@ -30,6 +30,7 @@ def table2(ctx: BenchContext) -> ExperimentResult:
     Returns
     -------
     ExperimentResult
+        Its tables, raw runs and verdicts (``table2``).
     """
     crow, craw, cnotes = exp_control.table2_control(ctx)
     prow, ptim, praw, pnotes = exp_planning.table2_planning(ctx)
@@ -132,6 +133,8 @@ class BenchRun:
         Returns
         -------
         dict
+            ``out``, ``seconds``, ``settings`` and per experiment its title, wall time,
+            figures, table names and notes.
         """
         return {
             "out": str(self.out),
@@ -181,6 +184,7 @@ def run_bench(
     Returns
     -------
     BenchRun
+        The final folder, the results per experiment, the wall time [s] and the settings.
 
     Raises
     ------

@@ -149,10 +149,6 @@ def fig8_figure(run: dict[str, Any], path: Path) -> None:
         One :func:`dmeda_ctrl.bench.planning.fig8_run` result (with paths).
     path : Path
         PNG file.
-
-    Returns
-    -------
-    None
     """
     from dmeda_ctrl.planners.benchmark import random_connected_grid
 
@@ -199,10 +195,6 @@ def fig8_convergence(walks: list[int], curves: dict[str, dict[str, list]], path:
         label -> ``{"q25", "median", "q75"}`` lists (None where no path yet).
     path : Path
         PNG file.
-
-    Returns
-    -------
-    None
     """
     fig, ax = _figure(14, 5.2, 2)
     x = np.asarray(walks, dtype=float)

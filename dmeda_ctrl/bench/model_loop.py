@@ -131,6 +131,7 @@ def model(ctx: BenchContext) -> ExperimentResult:
     Returns
     -------
     ExperimentResult
+        Its tables, raw rows and verdicts (``model``).
     """
     data = call_task(ctx.executor, "dmeda_ctrl.bench.model_loop:model_loop_targets", "model", quick=ctx.quick)
     rows, timing = [], []

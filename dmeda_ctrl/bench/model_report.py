@@ -70,6 +70,7 @@ def report(ctx: BenchContext) -> ExperimentResult:
     Returns
     -------
     ExperimentResult
+        Its tables, raw timings and verdicts (``report``).
     """
     data = call_task(ctx.executor, "dmeda_ctrl.bench.model_report:report_timing", "report", quick=ctx.quick)
     rows = [

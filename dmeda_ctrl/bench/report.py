@@ -82,6 +82,7 @@ def markdown_table(t: Table) -> str:
     Returns
     -------
     str
+        Header, separator and one line per row, ``|``-delimited.
     """
     cols = t.columns
     lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]

@@ -292,6 +292,7 @@ def executor(
     Returns
     -------
     Executor
+        Ready to map task lists; a process pool starts on its first use.
     """
     if workers is None:
         workers = max(1, min(2, os.cpu_count() or 1))

@@ -206,6 +206,7 @@ class TuningRecord:
         Returns
         -------
         dict
+            Every field, converted by :func:`~dmeda_ctrl.io.to_jsonable` (arrays as lists).
         """
         out: dict[str, Any] = to_jsonable(asdict(self))
         return out
@@ -286,6 +287,8 @@ class TuningProblem:
         Returns
         -------
         ndarray
+            Same shape as *gains*: log10 of the log-scaled gains, the others as they are
+            (after clipping).
         """
         g = np.clip(np.asarray(gains, dtype=float), self._lo, self._hi)
         return np.where(self._log, np.log10(g), g)
@@ -336,6 +339,8 @@ class TuningProblem:
         Returns
         -------
         float
+            The sum of the runs' costs, capped at ``DIVERGED_COST``; infeasible gains cost
+            ``CONSTRAINT_COST · (1 + relative excess)``.
         """
         gains = np.asarray(gains, dtype=float).ravel()
         hf = high_frequency_gain(self.controller, dict(zip(self.param_names, gains)))
@@ -355,6 +360,7 @@ class TuningProblem:
         Returns
         -------
         float
+            ``cost(to_gains(u))``.
         """
         return self.cost(self.to_gains(u))
 

@@ -23,6 +23,7 @@ def config_from_args(args: argparse.Namespace) -> Config:
     Returns
     -------
     Config
+        The loaded file's configuration, or :func:`~dmeda_ctrl.config.default_config`.
     """
     path = getattr(args, "config", None)
     return load_config(path) if path else default_config()

@@ -62,6 +62,7 @@ def check_sampled_arguments(args: argparse.Namespace, robot: bool) -> bool:
     Returns
     -------
     bool
+        True with ``--period`` (on a model closed by ADRC), False without it.
 
     Raises
     ------

@@ -182,6 +182,7 @@ def controller_from_args(args: argparse.Namespace) -> ControllerSpec:
     Returns
     -------
     ControllerSpec
+        Only the options given on the command line are set.
     """
     return ControllerSpec(
         output=getattr(args, "output", None),
@@ -202,6 +203,7 @@ def is_robot_args(args: argparse.Namespace) -> bool:
     Returns
     -------
     bool
+        False for any other ``--model``.
     """
     return getattr(args, "model", "robot") == "robot"
 
@@ -217,6 +219,7 @@ def model_from_args(args: argparse.Namespace) -> ModelLoop:
     Returns
     -------
     ModelLoop
+        The closed loop and its operating point.
 
     Raises
     ------

@@ -87,6 +87,7 @@ def headline(name: str, summary: dict[str, Any]) -> str:
     Returns
     -------
     str
+        The line, or ``""`` if *name* has no template or a number is missing.
     """
     template = HEADLINES.get(name)
     if template is None:
@@ -129,6 +130,7 @@ def run_demo(
     Returns
     -------
     DemoResult
+        The output folder, each stage's summary and the wall time [s].
 
     Raises
     ------

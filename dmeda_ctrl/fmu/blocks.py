@@ -227,6 +227,7 @@ class Block:
         Returns
         -------
         bool
+            True unless the block needs every communication step of the same length.
         """
         return True
 
@@ -368,6 +369,7 @@ class FMUBlock(Block):
         Returns
         -------
         bool
+            True for a Model-Exchange FMU or a CS FMU that may shorten its step.
         """
         cs = self.handle.model_description.coSimulation
         return self.interface != "CS" or cs is None or bool(cs.canHandleVariableCommunicationStepSize)

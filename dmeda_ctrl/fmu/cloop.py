@@ -97,6 +97,7 @@ def why_not(plan: RunPlan) -> str | None:
     Returns
     -------
     str or None
+        The reason in words, None when the compiled loop can run *plan*.
     """
     if os.environ.get("DMEDA_FMU_COMPILED_LOOP", "1") == "0":
         return "DMEDA_FMU_COMPILED_LOOP=0"

@@ -102,6 +102,8 @@ def export_discrete_controller_fmu(
     Returns
     -------
     ExportResult
+        The FMU's path, FMI version, variables, fixed step (the period) and the
+        validation's problems (none when it passed).
 
     Raises
     ------

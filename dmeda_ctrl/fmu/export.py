@@ -447,6 +447,8 @@ def export_model_loop(
     Returns
     -------
     ExportResult
+        The FMU's path, FMI version, interface, variables and the validation's problems
+        (none when it passed).
 
     Raises
     ------

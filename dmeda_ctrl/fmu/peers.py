@@ -88,6 +88,7 @@ def robot_system(folder: Path, step: float, reference: str = "circle") -> PeerSy
     Returns
     -------
     PeerSystem
+        The two FMUs, their connections and start values.
     """
     from .export import export_controller_fmu, export_plant_fmu
 

@@ -123,6 +123,7 @@ class RunPlan:
         Returns
         -------
         float
+            The step ``h``, or the shortened last one.
         """
         return self.h_last if k == self.short_k else self.h
 

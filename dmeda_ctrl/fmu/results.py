@@ -137,6 +137,7 @@ def csv_text(columns: Mapping[str, Any]) -> str:
     Returns
     -------
     str
+        Newline-terminated lines (only the header for empty columns).
     """
     fmts, lists = [], []
     for v in columns.values():

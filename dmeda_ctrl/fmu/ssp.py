@@ -245,6 +245,8 @@ def read_ssd(path: str | os.PathLike[str], base: Path | None = None) -> SystemSp
     Returns
     -------
     SystemSpec
+        Components with paths resolved against *base*, connections, parameter and start
+        values and the default experiment.
     """
     path = Path(path)
     where = path.name

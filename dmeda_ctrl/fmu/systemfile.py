@@ -84,6 +84,7 @@ def load_path(base: Path, value: Any, what: str) -> Path:
     Returns
     -------
     Path
+        *value* as a path, joined to *base* unless it is absolute.
     """
     if not isinstance(value, str) or not value.strip():
         raise FMUInputError(f"{what}: expected a path string, got {value!r}")
@@ -135,6 +136,7 @@ def read_system_file(path: str | os.PathLike[str]) -> SystemSpec:
     Returns
     -------
     SystemSpec
+        Components with their paths resolved, connections, values and the experiment.
     """
     path = Path(path)
     if path.suffix.lower() in (".ssd", ".ssp"):
