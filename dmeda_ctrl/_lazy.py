@@ -109,8 +109,9 @@ class MovedModuleFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     names no file provides.  Importing an old name warns with a :class:`DeprecationWarning`
     naming the new import path (attributed to the importing line, not to the import
     machinery) and puts the new module in ``sys.modules`` under the old name too: the old path
-    yields the very same objects, public and private.  No file at the old path means the
-    package's lazy export of the function (``dmeda_ctrl.models.simulate``) is not shadowed.
+    yields the very same objects, public and private.  No file stays at the old path, so the
+    package's lazy export of the function (``dmeda_ctrl.models.simulate``) is shadowed only in
+    a process that imports the old path (the import binds the module there, as before).
     """
 
     def find_spec(
