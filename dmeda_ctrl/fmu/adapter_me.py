@@ -1,54 +1,80 @@
-"""Model Exchange calls of :class:`~dmeda_ctrl.fmu.adapter.FMUAdapter` (time, states, events)."""
+"""The Model Exchange part of an FMU adapter, common to FMI 2 and FMI 3 (time, states, events).
+
+The master integrates the FMU's states; the version classes (:mod:`.adapter_fmi2`,
+:mod:`.adapter_fmi3`) make the two calls whose arguments differ between the versions
+(``completedIntegratorStep`` and the discrete-state update) and name the derivative call.
+"""
 
 from __future__ import annotations
 
 import ctypes
-from typing import Any
 
 import numpy as np
 
 from dmeda_ctrl.errors import FMUError
 
-from .ffi import EventInfo, FMUStop
+from .adapter_base import AdapterBase
+from .ffi import EventInfo
+from .reader import FMUHandle
+from .values import n_states
 
 __all__ = ["ModelExchangeCalls"]
 
+_c_double = ctypes.c_double
 
-class ModelExchangeCalls:
-    """Mixin: the ME part of :class:`~dmeda_ctrl.fmu.adapter.FMUAdapter`."""
 
-    name: str
-    fmi3: bool
-    time: float
-    n_states: int
-    n_indicators: int
-    needs_completed_step: bool
-    x_view: np.ndarray
-    dx_view: np.ndarray
-    z_view: np.ndarray
-    _c: Any
-    _x: Any
-    _dx: Any
-    _z: Any
-    _nom: Any
-    _flags: list[Any]
-    _iflags: list[Any]
-    _real: Any
-    _event: Any
-    _set_time: Any
-    _set_x: Any
-    _get_x: Any
-    _get_dx: Any
-    _get_z: Any
+class ModelExchangeCalls(AdapterBase):
+    """Model Exchange calls of an adapter.
 
-    def _check(self, status: int, what: str) -> None:  # provided by FMUAdapter
+    Attributes
+    ----------
+    n_states, n_indicators : int
+        Continuous states and event indicators.
+    needs_completed_step : bool
+        Whether the FMU wants ``completedIntegratorStep`` after each integrator step.
+    x_view, dx_view, z_view : ndarray
+        States, derivatives and event indicators last read (overwritten by the next read).
+    """
+
+    interface = "ME"
+    #: The derivative call's full name (the versions name it differently).
+    derivatives_call = ""
+
+    def __init__(self, handle: FMUHandle, instance_name: str = "plant") -> None:
+        super().__init__(handle, instance_name)
+        md = handle.model_description
+        self.n_states = n_states(md, self.variables)
+        self.n_indicators = int(md.numberOfEventIndicators or 0)
+        self.needs_completed_step = bool(getattr(md.modelExchange, "needsCompletedIntegratorStep", True))
+        n, nz = max(self.n_states, 1), max(self.n_indicators, 1)
+        self._x, self._dx, self._z = (_c_double * n)(), (_c_double * n)(), (_c_double * nz)()
+        self._nom = (_c_double * n)()
+        self.x_view = np.ctypeslib.as_array(self._x)[: self.n_states]
+        self.dx_view = np.ctypeslib.as_array(self._dx)[: self.n_states]
+        self.z_view = np.ctypeslib.as_array(self._z)[: self.n_indicators]
+
+    # ---- hooks of the version classes --------------------------------------------------
+    def _completed_integrator_step(self) -> tuple[bool, bool]:
+        """``completedIntegratorStep``: (enter event mode, terminate) (version)."""
         raise NotImplementedError
 
-    def _require_lib(self) -> Any:  # provided by FMUAdapter
+    def _update_discrete(self) -> tuple[bool, bool, bool, bool, bool, float]:
+        """One discrete-state update: (again, terminate, nominals changed, values changed,
+        next event time defined, next event time) (version)."""
         raise NotImplementedError
 
-    def _last(self) -> str:  # provided by FMUAdapter
-        raise NotImplementedError
+    # ---- interface --------------------------------------------------------------------
+    def _bind_calls(self) -> None:
+        self._set_time = self._call("SetTime")
+        self._set_x = self._call("SetContinuousStates")
+        self._get_x = self._call("GetContinuousStates")
+        self._get_dx = self._require_lib()[self.derivatives_call]
+        self._get_z = self._call("GetEventIndicators")
+
+    def _after_initialization(self) -> EventInfo:
+        info = self.event_iteration()
+        self.enter_continuous_time_mode()
+        return info
 
     def set_time(self, t: float) -> None:
         """Set the time of an ME FMU.
@@ -127,8 +153,7 @@ class ModelExchangeCalls:
         """
         if not self.n_states:
             return np.ones(0)
-        pre = "fmi3" if self.fmi3 else "fmi2"
-        status = self._require_lib()[f"{pre}GetNominalsOfContinuousStates"](self._c, self._nom, self.n_states)
+        status = self._call("GetNominalsOfContinuousStates")(self._c, self._nom, self.n_states)
         out = np.ctypeslib.as_array(self._nom)[: self.n_states].copy()
         if status > 1 or not np.all(np.isfinite(out)) or np.any(out <= 0):
             return np.ones(self.n_states)
@@ -149,40 +174,18 @@ class ModelExchangeCalls:
         """
         if not self.needs_completed_step:
             return False
-        if self.fmi3:
-            enter, term = self._flags[0], self._flags[1]
-            self._check(
-                self._require_lib()["fmi3CompletedIntegratorStep"](self._c, True, enter, term),
-                "completedIntegratorStep",
-            )
-            flag_enter, flag_term = enter.value, term.value
-        else:
-            e2, t2 = self._iflags
-            self._check(
-                self._require_lib()["fmi2CompletedIntegratorStep"](
-                    self._c, 1, ctypes.byref(e2), ctypes.byref(t2)
-                ),
-                "completedIntegratorStep",
-            )
-            flag_enter, flag_term = bool(e2.value), bool(t2.value)
-        if flag_term:
-            raise FMUStop(
-                f"{self.name} requested termination at t = {self.time:.6g} s{self._last()}",
-                "terminate",
-                self.time,
-                self.name,
-            )
-        return bool(flag_enter)
+        enter, terminate = self._completed_integrator_step()
+        if terminate:
+            raise self._terminated(self.time)
+        return enter
 
     def enter_event_mode(self) -> None:
         """Enter Event Mode (ME)."""
-        pre = "fmi3" if self.fmi3 else "fmi2"
-        self._check(self._require_lib()[f"{pre}EnterEventMode"](self._c), "enterEventMode")
+        self._check(self._call("EnterEventMode")(self._c), "enterEventMode")
 
     def enter_continuous_time_mode(self) -> None:
         """Enter Continuous-Time Mode (ME)."""
-        pre = "fmi3" if self.fmi3 else "fmi2"
-        self._check(self._require_lib()[f"{pre}EnterContinuousTimeMode"](self._c), "enterContinuousTimeMode")
+        self._check(self._call("EnterContinuousTimeMode")(self._c), "enterContinuousTimeMode")
 
     def event_iteration(self, max_iterations: int = 100) -> EventInfo:
         """Iterate ``fmi2NewDiscreteStates`` / ``fmi3UpdateDiscreteStates`` until converged.
@@ -208,25 +211,4 @@ class ModelExchangeCalls:
                 return EventInfo(False, values, nominals, next_t if next_def else None)
         raise FMUError(
             f"{self.name}: event iteration did not converge in {max_iterations} iterations at t = {self.time:g} s"
-        )
-
-    def _update_discrete(self) -> tuple[bool, bool, bool, bool, bool, float]:
-        if self.fmi3:
-            f = self._flags
-            self._check(
-                self._require_lib()["fmi3UpdateDiscreteStates"](self._c, *f, self._real),
-                "fmi3UpdateDiscreteStates",
-            )
-            return f[0].value, f[1].value, f[2].value, f[3].value, f[4].value, self._real.value
-        e = self._event
-        self._check(
-            self._require_lib()["fmi2NewDiscreteStates"](self._c, ctypes.byref(e)), "fmi2NewDiscreteStates"
-        )
-        return (
-            bool(e.newDiscreteStatesNeeded),
-            bool(e.terminateSimulation),
-            bool(e.nominalsOfContinuousStatesChanged),
-            bool(e.valuesOfContinuousStatesChanged),
-            bool(e.nextEventTimeDefined),
-            float(e.nextEventTime),
         )
