@@ -15,8 +15,9 @@ Public API (imported lazily, so ``import dmeda_ctrl.fmu`` stays cheap):
 
 Layers of the co-simulation side, bottom to top (each module imports only lower ones; the
 import-linter contract in ``pyproject.toml`` keeps it so): FMI values and binding
-(:mod:`.values`, :mod:`.ffi`), archive reading (:mod:`.reader`), adapters (:mod:`.adapter_me`,
-:mod:`.adapter`), the ME integrator (:mod:`.events`), blocks (:mod:`.blocks`, :mod:`.native`),
+(:mod:`.values`, :mod:`.ffi`), archive reading (:mod:`.reader`), adapters (the base
+:mod:`.adapter_base`, the interfaces :mod:`.adapter_cs` and :mod:`.adapter_me`, the FMI versions
+:mod:`.adapter_fmi2` and :mod:`.adapter_fmi3`, their combinations in :mod:`.adapter`), the ME integrator (:mod:`.events`), blocks (:mod:`.blocks`, :mod:`.native`),
 the prepared run (:mod:`.plan`, :mod:`.results`), the couplings and the run loop
 (:mod:`.stage`, :mod:`.runner`), the system (:mod:`.system`), the robot's master
 (:mod:`.master`), system files (:mod:`.systemspec`, :mod:`.ssp`, :mod:`.systemfile`) and the
