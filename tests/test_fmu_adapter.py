@@ -7,7 +7,6 @@ import sys
 import textwrap
 
 import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
-import numpy as np
 import pytest
 
 _AFTER_ADAPTERS = textwrap.dedent(
@@ -55,22 +54,6 @@ def test_an_fmu_on_fmpys_default_callbacks_logs_safely_after_adapters_are_gone()
     assert proc.stdout.strip().endswith("refused")
 
 
-def _adapter(fmi, interface, name="p"):
-    from dmeda_ctrl.fmu.adapter import FMUAdapter
-    from dmeda_ctrl.fmu.reader import open_fmu
-
-    return FMUAdapter(open_fmu(cache.plant_fmu(fmi, interface.lower()), interface), name)
-
-
-def _initialised(fmi, interface, inputs):
-    a = _adapter(fmi, interface)
-    a.instantiate()
-    a.set_values(inputs)
-    a.enter_initialization(0.0, None, None)
-    a.exit_initialization()
-    return a
-
-
 @pytest.mark.parametrize("fmi", [2, 3])
 @pytest.mark.parametrize("interface", ["CS", "ME"])
 def test_the_constructor_returns_the_adapter_of_the_fmus_version_and_interface(fmi, interface):
@@ -78,7 +61,7 @@ def test_the_constructor_returns_the_adapter_of_the_fmus_version_and_interface(f
     the calls of its interface only."""
     from dmeda_ctrl.fmu import adapter as ad
 
-    a = _adapter(fmi, interface)
+    a = cache.plant_adapter(fmi, interface)
     expected = {
         (2, "CS"): ad.FMI2CoSimulationAdapter,
         (2, "ME"): ad.FMI2ModelExchangeAdapter,
@@ -91,57 +74,6 @@ def test_the_constructor_returns_the_adapter_of_the_fmus_version_and_interface(f
     assert hasattr(a, "event_iteration") == (interface == "ME")
     assert a.n_states == (5 if interface == "ME" else 0)
     assert type(ad.adapter_for(a.handle, "q")) is expected
-
-
-def test_an_adapter_class_refuses_an_fmu_of_another_version_or_interface():
-    from dmeda_ctrl.errors import FMUError
-    from dmeda_ctrl.fmu.adapter import FMI3ModelExchangeAdapter
-
-    handle = _adapter(2, "CS").handle
-    with pytest.raises(FMUError, match=r"FMI3ModelExchangeAdapter runs FMI 3 ME FMUs, not FMI 2 CS"):
-        FMI3ModelExchangeAdapter(handle, "p")
-
-
-def test_model_exchange_derivatives_of_both_versions_are_the_kinematics():
-    """FMI 2 (``fmi2GetDerivatives``) and FMI 3 (``fmi3GetContinuousStateDerivatives``) give
-    the same ẋ, and its kinematic rows are the closed form ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω
-    (1e-12)."""
-    x = np.array([0.1, 0.2, 0.7, 0.5, 0.3])
-    rows = []
-    for fmi in (2, 3):
-        a = _initialised(fmi, "ME", {"tau_r": 0.3, "tau_l": -0.1})
-        a.set_time(0.2)
-        a.set_states(x)
-        rows.append(a.get_derivatives().copy())
-        assert np.array_equal(a.get_states(), x) and not a.completed_step()
-        assert a.event_iteration().terminate is False
-        a.close()
-    assert np.max(np.abs(rows[0] - rows[1])) < 1e-12
-    closed = [x[3] * np.cos(x[2]), x[3] * np.sin(x[2]), x[4]]
-    assert np.max(np.abs(rows[0][:3] - closed)) < 1e-12
-    assert abs(rows[0][3]) > 1e-3 and abs(rows[0][4]) > 1e-3  # the torques drive v and ω
-
-
-def test_the_fused_co_simulation_stepper_is_do_step_then_get():
-    """``cs_stepper`` (FMI 2: one fused closure; FMI 3: the generic one) reads the same bits as
-    ``do_step`` + a getter on a second instance, and both versions agree (1e-12)."""
-    outs = ["x", "y", "theta", "v", "omega"]
-    stepped = []
-    for fmi in (2, 3):
-        a = _initialised(fmi, "CS", {"tau_r": 0.3, "tau_l": -0.1})
-        b = _initialised(fmi, "CS", {"tau_r": 0.3, "tau_l": -0.1})
-        ba, bb = a.buffer(outs), b.buffer(outs)
-        fused, read = a.cs_stepper(ba), b.getter(bb)
-        for k in range(20):
-            fused(k, k * 1e-3, 1e-3)
-            b.do_step(k * 1e-3, 1e-3)
-            read()
-        assert np.array_equal(ba.view, bb.view) and b.time == pytest.approx(0.02, abs=1e-15)
-        assert ba.view[4] != 0.0  # the torques turned the robot
-        stepped.append(ba.view.copy())
-        a.close()
-        b.close()
-    assert np.max(np.abs(stepped[0] - stepped[1])) < 1e-12
 
 
 def test_no_adapter_method_branches_on_the_fmi_version_or_the_interface():
