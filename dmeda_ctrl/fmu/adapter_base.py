@@ -18,7 +18,7 @@ from typing import Any
 
 from dmeda_ctrl.errors import FMUError
 
-from .ffi import STATUS_NAMES, FMILibrary, FMUStop
+from .ffi import STATUS_NAMES, EventInfo, FMILibrary, FMUStop
 from .reader import FMUHandle
 from .values import ValueBuffer, VariableInfo, describe_variables
 
@@ -108,7 +108,7 @@ class AdapterBase:
         """Set up the experiment and enter Initialization Mode (version)."""
         raise NotImplementedError
 
-    def _after_initialization(self) -> Any:
+    def _after_initialization(self) -> EventInfo | None:
         """What follows ``ExitInitializationMode`` (interface); its result is returned."""
         raise NotImplementedError
 
@@ -223,7 +223,7 @@ class AdapterBase:
             float(stop_time or 0.0),
         )
 
-    def exit_initialization(self) -> Any:
+    def exit_initialization(self) -> EventInfo | None:
         """Exit Initialization Mode; for ME also run the initial event iteration.
 
         Returns
