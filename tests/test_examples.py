@@ -80,6 +80,21 @@ def test_discrete_drive(tmp_path):
     assert (tmp_path / "drive-c" / "drive.c").is_file() and (tmp_path / "drive.json").is_file()
 
 
+def test_discrete_drive_deploy(tmp_path):
+    out = discrete_drive.deploy(tmp_path)
+    # the period is the sweep's recommendation: within the rule's 5 deg of the continuous PM
+    assert 1e-3 < out["period_s"] < 1e-2 and "5 deg" in out["rule"]
+    assert 0 < out["continuous_phase_margin_deg"] - out["phase_margin_deg"] <= 5.0
+    # compiled C + plant FMU (RK4 at T/4) vs track --period T --dt T/4 (the toolbox's RK4 at
+    # the same step): equal to rounding (measured 0.0; a plant FMU at T/8 is 5e-10 rad/s off)
+    assert out["samples"] == round(0.5 / out["period_s"])
+    assert out["max_angle_difference_rad"] <= 1e-12 and out["max_speed_difference_rad_s"] <= 1e-12
+    assert out["max_current_difference_a"] <= 1e-12
+    assert abs(out["final_angle_rad"] - 1.0) < 0.01  # the 1 rad step is tracked
+    for name in ("drive_plant.fmu", "deploy.json", "drive-deploy-c/drive.c"):
+        assert (tmp_path / name).is_file()
+
+
 def test_dc_motor(tmp_path):
     out = dc_motor.main(tmp_path)
     assert out["speed"]["reason"] == "marginally stable: pole 0 from theta (not fed back)"
