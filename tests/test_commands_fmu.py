@@ -451,7 +451,8 @@ def test_export_model_controller_runs_against_the_toolbox_loop(cli, tmp_path):
             ["--model", "cartpole", "--kind", "closed-loop", "--period", "0.01"],
             "--period applies to --kind controller (the discrete controller), not closed-loop",
         ),
-        (["--kind", "controller", "--period", "0.01"], "--period with the robot: its discrete DME-DA"),
+        (["--kind", "plant", "--period", "0.01"], "--period applies to --kind controller"),
+        (["--kind", "controller", "--period", "0.01", "--interface", "me"], "drop --interface me"),
         (
             ["--model", "cartpole", "--kind", "controller", "--period", "0.01", "--interface", "me"],
             "--period exports a Co-Simulation FMU (its communication step is T): drop --interface me",
@@ -536,6 +537,71 @@ def test_export_discrete_controller_cosimulated_with_the_plant_fmu_equals_track_
         assert np.abs(res.outputs[name] - want).max() <= 1e-9 * max(1.0, np.abs(want).max()), name
     assert np.abs(res.outputs["ctrl.F"] - sim.command[at]).max() <= 1e-9 * np.abs(sim.command).max()
     assert abs(res.outputs["plant.x"][-1] - 0.5) < 0.05  # tracking: not a trivial run
+
+
+def test_export_robot_discrete_controller_cosimulated_with_the_plant_fmu_equals_track_period(cli, tmp_path):
+    """``fmu export --kind controller --period 0.01`` (the robot's discrete DME-DA, zoh, the
+    circle) and the robot plant FMU (``--kind plant --fmi 2 --fixed-step 2.5e-3``: CS, RK4 at
+    T/4), connected pose and velocities -> controller, torques -> plant, the circle reference
+    from a signal block, in a System at the communication step T for 1.5 s: the plant states,
+    the ESO and the torques at the 151 communication points equal simulate_sampled_robot (what
+    ``track --period 0.01 --dt 2.5e-3`` runs) to 1e-9 of their peak."""
+    from dmeda_ctrl.fmu.blocks import FMUBlock
+    from dmeda_ctrl.fmu.native import SignalBlock
+    from dmeda_ctrl.fmu.system import System
+    from dmeda_ctrl.models.closed_loop import closed_loop
+    from dmeda_ctrl.models.discrete_robot import discretise_dme_da
+    from dmeda_ctrl.models.plant import PLANT_STATES
+    from dmeda_ctrl.models.sampled_robot import simulate_sampled_robot
+    from dmeda_ctrl.reference_table import REFERENCE_LAYOUT
+
+    T = 0.01
+    ctrl, plant = tmp_path / "ctrl.fmu", tmp_path / "plant.fmu"
+    proc = cli(
+        "fmu",
+        "export",
+        "--kind",
+        "controller",
+        "--period",
+        str(T),
+        "--fmi",
+        "2",
+        "--out",
+        str(ctrl),
+        "--json",
+    )
+    assert proc.returncode == 0, proc.stderr
+    info = json.loads(proc.stdout)
+    assert info["interface"] == "CoSimulation" and info["fixed_step"] == T and info["problems"] == []
+    assert info["variables"][:4] == ["z1_v", "z1_omega", "z2_v", "z2_omega"]
+    proc = cli(
+        "fmu", "export", "--kind", "plant", "--fmi", "2", "--fixed-step", str(T / 4), "--out", str(plant)
+    )
+    assert proc.returncode == 0, proc.stderr
+    loop = closed_loop(reference="circle")
+    x0 = loop.x0()
+    refs = list(REFERENCE_LAYOUT.names)
+    signal = SignalBlock("ref", refs, lambda t: np.array([loop.reference.evaluate(ti) for ti in t]))
+    links = [(f"plant.{n}", f"ctrl.{n}") for n in PLANT_STATES.names]
+    links += [(f"ref.{n}", f"ctrl.{n}") for n in refs] + [
+        (f"ctrl.{n}", f"plant.{n}") for n in ("tau_r", "tau_l")
+    ]
+    start = {f"plant.{n}": float(v) for n, v in zip(PLANT_STATES.names, x0[:5])}
+    blocks = [FMUBlock("plant", plant), FMUBlock("ctrl", ctrl), signal]
+    with System(blocks, links, start=start) as s:
+        res = s.run(1.5, T)
+    sim = simulate_sampled_robot(loop, discretise_dme_da(T), 1.5, substeps=4, x0=x0)
+    assert res.complete and res.time.size == 151 and np.abs(res.time - sim.t).max() <= 1e-12
+    for j, name in enumerate(PLANT_STATES.names):
+        want = sim.plant_states[:, j]
+        assert np.abs(res.outputs[f"plant.{name}"] - want).max() <= 1e-9 * max(1.0, np.abs(want).max()), name
+    for j, name in enumerate(("z1_v", "z1_omega", "z2_v", "z2_omega")):
+        want = sim.controller_states[:, j]
+        assert np.abs(res.outputs[f"ctrl.{name}"] - want).max() <= 1e-9 * max(1.0, np.abs(want).max()), name
+    for j, name in enumerate(("tau_r", "tau_l")):
+        got, want = res.outputs[f"ctrl.{name}"][:-1], sim.u[:, j]
+        assert np.abs(got - want).max() <= 1e-9 * np.abs(want).max(), name
+    assert np.hypot(*(sim.plant_states[-1, :2] - sim.plant_states[0, :2])) > 0.5  # it drives
 
 
 def _robot_ssd(tmp_path, experiment: str = "") -> str:

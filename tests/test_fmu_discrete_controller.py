@@ -3,6 +3,7 @@ co-simulated with the plant FMU against simulate_sampled, bad input."""
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 
 import numpy as np
@@ -143,3 +144,52 @@ def test_bad_input(cartpole, tmp_path):
     with pytest.raises(FMUInputError, match="Co-Simulation FMU"):
         export_spec(spec, tmp_path / "x.fmu", fmi=3, interface="me")
     assert not (tmp_path / "x.fmu").exists()
+
+
+def test_robot_controller_fmu_with_the_robot_plant_fmu_equals_track_period(tmp_path):
+    """The robot's discrete DME-DA (zoh, T = 10 ms, one sample of delay) as a controller FMU
+    and the robot plant FMU (CS, RK4 at T/4) stepped together by hand on the circle from a
+    0.1 m lateral offset equal simulate_sampled_robot (what ``dmeda track --period T --dt T/4``
+    runs: the same RK4 substeps) to 1e-9 over 200 samples (2 s); the FMU's torques equal the
+    toolbox's bit for bit over the first samples' measurements."""
+    from dmeda_ctrl.fmu.export import export_plant_fmu
+    from dmeda_ctrl.models.closed_loop import closed_loop
+    from dmeda_ctrl.models.discrete_robot import discretise_dme_da
+    from dmeda_ctrl.models.plant import PLANT_STATES
+    from dmeda_ctrl.models.sampled_robot import simulate_sampled_robot
+    from dmeda_ctrl.reference_table import REFERENCE_LAYOUT
+
+    loop = closed_loop(reference="circle")
+    x0 = loop.x0(0.1)
+    ctrl = discretise_dme_da(T, delay_samples=1)
+    ctrl = dataclasses.replace(ctrl, initial_state=np.r_[x0[5:9], 0.0, 0.0])
+    res = export_discrete_controller_fmu(ctrl, tmp_path / "ctrl.fmu", fmi=2)
+    assert res.problems == () and res.fixed_step == T
+    assert res.variables[:6] == ("z1_v", "z1_omega", "z2_v", "z2_omega", "tau_r_hist0", "tau_l_hist0")
+    export_plant_fmu(tmp_path / "plant.fmu", fmi=2, interface="cs", fixed_step=T / 4, initial_state=x0[:5])
+    plant = _Slave(tmp_path / "plant.fmu", "p")
+    c = _Slave(tmp_path / "ctrl.fmu", "c")
+    K, names, torques = 200, PLANT_STATES.names, ("tau_r", "tau_l")
+    xs, taus = [], []
+    for k in range(K):
+        x = [plant.get(n) for n in names]
+        for n, v in zip(names, x):
+            c.set(n, v)
+        for n, v in zip(REFERENCE_LAYOUT.names, loop.reference.evaluate(k * T)):
+            c.set(n, v)
+        tau = [c.get(n) for n in torques]
+        for n, v in zip(torques, tau):
+            plant.set(n, v)
+        xs.append(x)
+        taus.append(tau)
+        plant.step(T)
+        c.step(T)
+    xs.append([plant.get(n) for n in names])
+    plant.close()
+    c.close()
+    sim = simulate_sampled_robot(loop, ctrl, K * T, substeps=4, x0=x0)
+    xs, taus = np.array(xs), np.array(taus)
+    assert np.abs(xs - sim.plant_states).max() <= 1e-9 * max(1.0, np.abs(sim.plant_states).max())
+    assert np.abs(taus - sim.u).max() <= 1e-9 * max(1.0, np.abs(sim.u).max())
+    assert np.array_equal(taus[:2], sim.u[:2])  # same inputs: the same step, bit for bit
+    assert np.hypot(*(xs[-1, :2] - xs[0, :2])) > 0.5  # it drives (v_r = 0.5 m/s), not a trivial run

@@ -7,7 +7,7 @@
     dmeda fmu export --model FILE.py:FUNC [--fmi 3|2] [--interface me|cs] --out FILE.fmu
     dmeda fmu export --model NAME|FILE.py:FUNC --kind plant|closed-loop|controller [--output ... --b0 ...]
                      --out FILE.fmu
-    dmeda fmu export --model NAME|FILE.py:FUNC --kind controller --period T [--method zoh|tustin|euler]
+    dmeda fmu export [--model NAME|FILE.py:FUNC] --kind controller --period T [--method zoh|tustin|euler]
                      [--form predictive|current] [--delay-samples N] [--fmi 3|2] --out FILE.fmu
     dmeda fmu validate FILE.fmu [--json]
     dmeda fmu simulate FILE.fmu [--interface me|cs] [--duration T] [--step H] [--solver CVode|Euler]
@@ -106,8 +106,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_period_arguments(
         p,
-        "--kind controller of a --model ADRC loop: export its discrete controller at sample period "
-        "T [s], a Co-Simulation FMU whose communication step is T",
+        "--kind controller: export the discrete controller (a --model ADRC loop's, or the robot's "
+        "DME-DA) at sample period T [s], a Co-Simulation FMU whose communication step is T",
         "with --period: the discretisation of the controller, zoh (default), tustin or euler",
     )
     p.add_argument(
@@ -241,7 +241,7 @@ def _export(args, config) -> int:
         raise FMUInputError("--model FILE.py:FUNC goes with --kind model (or no --kind)")
     _check_export_options(args, kind)
     if args.period is not None:
-        res = _export_discrete_controller(args, kind)
+        res = _export_discrete_controller(args, kind, config)
         return _report_export(args, res)
     check_period_args(args)  # --method/--form/--delay-samples without --period
     args.fixed_step = DEFAULT_FIXED_STEP if args.fixed_step is None else args.fixed_step
@@ -289,12 +289,14 @@ def _report_export(args: argparse.Namespace, res: Any) -> int:
     return 0
 
 
-def _export_discrete_controller(args: argparse.Namespace, kind: str) -> Any:
-    """``--model … --kind controller --period T``: the discrete controller as a CS FMU.
+def _export_discrete_controller(args: argparse.Namespace, kind: str, config: Any) -> Any:
+    """``--kind controller --period T``: the discrete controller as a CS FMU.
 
     The controller of :func:`~dmeda_ctrl.models.discrete_control.discretise`, started from
     the loop's operating point like ``dmeda track --model … --period T``
-    (:func:`~dmeda_ctrl.models.sampled_loop.simulate_sampled_loop`).
+    (:func:`~dmeda_ctrl.models.sampled_loop.simulate_sampled_loop`); the robot's discrete
+    DME-DA started like ``dmeda track --period T``
+    (:func:`~dmeda_ctrl.fmu.discrete_controller.robot_discrete_controller`).
     """
     import dataclasses
 
@@ -307,11 +309,6 @@ def _export_discrete_controller(args: argparse.Namespace, kind: str) -> Any:
 
     if kind != "controller":
         raise FMUInputError(f"--period applies to --kind controller (the discrete controller), not {kind}")
-    if is_robot_args(args):
-        raise FMUInputError(
-            "--period with the robot: its discrete DME-DA is not exported as an FMU; "
-            "give --model NAME|FILE.py:FUNC with an ADRC loop"
-        )
     if args.interface == "me":
         raise FMUInputError(
             "--period exports a Co-Simulation FMU (its communication step is T): drop --interface me"
@@ -320,6 +317,20 @@ def _export_discrete_controller(args: argparse.Namespace, kind: str) -> Any:
         raise FMUInputError("--fixed-step does not apply with --period: the FMU steps at T")
     check_robot_options(args)
     check_period_args(args)
+    if is_robot_args(args):
+        from ..fmu.discrete_controller import robot_discrete_controller
+
+        robot = robot_discrete_controller(
+            args.period,
+            args.method or "zoh",
+            args.form or "predictive",
+            reference=args.reference or "circle",
+            config=config,
+            delay_samples=args.delay_samples or 0,
+        )
+        return export_discrete_controller_fmu(
+            robot, args.out, fmi=args.fmi, identifier=identifier_from(args.out)
+        )
     ml = model_from_args(args)
     if not isinstance(ml.loop, ADRCLoop):
         raise FMUInputError(

@@ -1,10 +1,14 @@
-"""A discrete ADRC controller as a Co-Simulation FMU (communication step = the sample period).
+"""A discrete controller as a Co-Simulation FMU (communication step = the sample period).
 
 :func:`discrete_controller_spec` wraps the ``ctrl_step(state, y, r) -> (u, state_next)`` of a
-:class:`~dmeda_ctrl.models.discrete_control.DiscreteController` as a discrete-time
-:class:`~.spec.ModelSpec`: inputs the measurement y and the set-point r (named after the
-loop's output and reference), output the command u (the control input's name), states the
-controller state (``eso_z1`` …, the command history).  At a communication point the master
+:class:`~dmeda_ctrl.models.discrete_control.DiscreteController` (an ADRC loop's) or of the
+robot's :class:`~dmeda_ctrl.models.discrete_robot.DiscreteDmeDa` as a discrete-time
+:class:`~.spec.ModelSpec`: inputs the measurement y and the set-point r, output the command u,
+states the controller state (``eso_z1`` …, the command history).  An ADRC loop's signals are
+named after its output, reference and control input; the robot's are the plant states
+``x, y, theta, v, omega``, the reference ``x_r … domega_r`` (``REFERENCE_LAYOUT``) and the
+torques ``tau_r, tau_l`` (the names of the robot's plant FMU, so the two connect by name but
+for the pose: connect the plant's outputs to the controller's inputs).  At a communication point the master
 sets y[k] and r[k] and reads u[k] (the step's command, a direct feed-through); ``doStep(T)``
 then applies the state update once with those inputs.  A communication step of m·T applies it
 m times with the inputs held; any other step is an error of the FMU.
@@ -17,15 +21,86 @@ import os
 from typing import Any
 
 import casadi as ca
+import numpy as np
 
 from dmeda_ctrl.errors import FMUInputError
-from dmeda_ctrl.layout import layout
+from dmeda_ctrl.layout import Layout, layout
 
 from .build import ExportResult, export_spec
 from .ode import model_spec
 from .spec import ModelSpec
 
-__all__ = ["discrete_controller_spec", "export_discrete_controller_fmu"]
+__all__ = ["discrete_controller_spec", "export_discrete_controller_fmu", "robot_discrete_controller"]
+
+
+def _signals(controller: Any) -> tuple[Layout, Layout]:
+    """The FMU's inputs ``(y, r)`` and output ``u`` of *controller*; :class:`FMUInputError` otherwise."""
+    from dmeda_ctrl.models.discrete_control import DiscreteController
+    from dmeda_ctrl.models.discrete_robot import DiscreteDmeDa
+
+    if isinstance(controller, DiscreteController):
+        c = controller
+        inputs = layout(
+            "u", [(c.output, "", "measurement y[k]", 0.0), (c.reference, "", "set-point r[k]", 0.0)]
+        )
+        return inputs, layout("y", [(c.control_input, "", "command u[k]")])
+    if isinstance(controller, DiscreteDmeDa):
+        from dmeda_ctrl.models.plant import PLANT_INPUTS, PLANT_STATES
+        from dmeda_ctrl.reference_table import REFERENCE_LAYOUT
+
+        measured = [(s.name, s.unit, f"measured {s.description} y[k]", 0.0) for s in PLANT_STATES.signals]
+        ref = [(s.name, s.unit, f"{s.description} r[k]", 0.0) for s in REFERENCE_LAYOUT.signals]
+        outs = [(s.name, s.unit, f"{s.description} command u[k]") for s in PLANT_INPUTS.signals]
+        return layout("u", [*measured, *ref]), layout("y", outs)
+    raise FMUInputError(
+        f"controller must be a DiscreteController or DiscreteDmeDa, got {type(controller).__name__}"
+    )
+
+
+def robot_discrete_controller(
+    period: float,
+    method: str = "zoh",
+    form: str = "predictive",
+    *,
+    reference: Any = "circle",
+    config: Any = None,
+    delay_samples: int = 0,
+) -> Any:
+    """The robot's discrete DME-DA started as ``dmeda track --period T`` starts it.
+
+    :func:`~dmeda_ctrl.models.discrete_robot.discretise_dme_da` with the initial state of
+    :func:`~dmeda_ctrl.models.sampled_robot.simulate_sampled_robot`: the ESO at the closed
+    loop's start (``z1`` = the reference velocities at t0, ``z2 = 0``), an empty torque history.
+
+    Parameters
+    ----------
+    period : float
+        Sample period T [s].
+    method, form : str
+        ESO discretisation.
+    reference : str or Reference
+        ``"line"``, ``"circle"`` (default) or a reference file: its start sets the ESO's.
+    config : Config, optional
+        Gains and nominal parameters (default configuration).
+    delay_samples : int
+        Computation delay N [samples].
+
+    Returns
+    -------
+    DiscreteDmeDa
+
+    Raises
+    ------
+    ModelError
+        A ``fal`` ESO, bad period, method, form or delay; a bad reference.
+    """
+    from dmeda_ctrl.models.closed_loop import closed_loop
+    from dmeda_ctrl.models.discrete_robot import discretise_dme_da
+
+    ctrl = discretise_dme_da(period, method, form, config=config, delay_samples=delay_samples)
+    eso0 = closed_loop(config, reference).x0()[5:9]
+    start = np.concatenate([eso0, np.zeros(ctrl.n_state - eso0.size)])
+    return dataclasses.replace(ctrl, initial_state=start)
 
 
 def discrete_controller_spec(controller: Any, identifier: str = "dmeda_discrete_controller") -> ModelSpec:
@@ -33,8 +108,9 @@ def discrete_controller_spec(controller: Any, identifier: str = "dmeda_discrete_
 
     Parameters
     ----------
-    controller : DiscreteController
-        From :func:`~dmeda_ctrl.models.discrete_control.discretise`.
+    controller : DiscreteController or DiscreteDmeDa
+        From :func:`~dmeda_ctrl.models.discrete_control.discretise` or
+        :func:`~dmeda_ctrl.models.discrete_robot.discretise_dme_da`.
     identifier : str
         FMI model identifier.
 
@@ -46,19 +122,16 @@ def discrete_controller_spec(controller: Any, identifier: str = "dmeda_discrete_
     Raises
     ------
     FMUInputError
-        Not a DiscreteController, or colliding names.
+        Not a discrete controller, or colliding names.
     """
-    from dmeda_ctrl.models.discrete_control import DiscreteController
-
-    if not isinstance(controller, DiscreteController):
-        raise FMUInputError(f"controller must be a DiscreteController, got {type(controller).__name__}")
+    inputs, outs = _signals(controller)
     c = controller
     states = c.states.with_defaults(c.initial_state)
-    inputs = layout("u", [(c.output, "", "measurement y[k]", 0.0), (c.reference, "", "set-point r[k]", 0.0)])
-    outs = layout("y", [(c.control_input, "", "command u[k]")])
     params = layout("p", [])
-    t, x, u, p = ca.SX.sym("t"), ca.SX.sym("x", states.size), ca.SX.sym("u", 2), ca.SX.sym("p", 0)
-    cmd, nxt = c.ctrl_step(x, u[0], u[1])
+    ny = c.ctrl_step.numel_in(1)
+    t, x, p = ca.SX.sym("t"), ca.SX.sym("x", states.size), ca.SX.sym("p", 0)
+    u = ca.SX.sym("u", inputs.size)
+    cmd, nxt = c.ctrl_step(x, u[:ny], u[ny:])
     ode = ca.Function(
         "controller_hold", [t, x, u, p], [ca.SX.zeros(states.size)], ["t", "x", "u", "p"], ["xdot"]
     )
@@ -71,8 +144,7 @@ def discrete_controller_spec(controller: Any, identifier: str = "dmeda_discrete_
         parameters=params,
         outputs=(out, outs),
         identifier=identifier,
-        description=f"discrete ADRC controller, period {c.period!r} s (dmeda_ctrl); "
-        + " ".join(c.describe()),
+        description=f"discrete controller, period {c.period!r} s (dmeda_ctrl); " + " ".join(c.describe()),
     )
     return dataclasses.replace(spec, discrete_step=step)
 
@@ -88,7 +160,7 @@ def export_discrete_controller_fmu(
 
     Parameters
     ----------
-    controller : DiscreteController
+    controller : DiscreteController or DiscreteDmeDa
         The discrete controller.
     path : path
         Target ``.fmu`` file (written atomically).
