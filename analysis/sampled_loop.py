@@ -51,6 +51,7 @@ __all__ = [
     "SampledLoopAnalysis",
     "sampled_loop",
     "analyse_sampled_loop",
+    "discrete_channel",
 ]
 
 #: A pole counts as on the unit circle when ``|ln|z|/T|`` is below this times ``max(1, max|s|)``.
@@ -211,10 +212,31 @@ def sampled_loop(
 
 
 def _channel(name: str, sl: SampledLoop, omega: np.ndarray) -> ChannelLoop:
+    return discrete_channel(name, sl.period, *sl.matrices(), omega)
+
+
+def discrete_channel(name: str, period: float, A: Any, B: Any, C: Any, omega: np.ndarray) -> ChannelLoop:
+    """The numbers of a discrete SISO loop ``L(z) = C (zI − A)⁻¹ B`` (period T, negative feedback).
+
+    Parameters
+    ----------
+    name : str
+        The channel.
+    period : float
+        T [s].
+    A, B, C : array_like
+        The loop (n×n, n×1, 1×n); closing it is ``u = −y``.
+    omega : ndarray
+        Grid of the peaks [rad/s], within (0, π/T].
+
+    Returns
+    -------
+    ChannelLoop
+        ``L`` (minimal realisation, ``dt = T``), margins on its bilinear image, peaks, bandwidths.
+    """
     import control
 
-    T = sl.period
-    A, B, C = sl.matrices()
+    T = period
     red = _reduce(control.ss(A, B, C, np.zeros((1, 1))))
     L = control.ss(
         red.A, red.B, red.C, red.D, dt=T, inputs=[f"w_{name}"], outputs=[f"L_{name}"], name=f"L_{name}"

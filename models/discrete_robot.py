@@ -13,7 +13,10 @@ One step: each velocity channel's ESO (order 2, b0 = 1, the robot's β1, β2) is
 :func:`~.discrete.discretise_eso`; the estimate ``ẑ`` (the predictive state, or corrected by
 the measured velocity in the current form) replaces the continuous observer state in the
 unchanged kinematic and DME-DA laws (the same CasADi expressions as the continuous loop);
-the torque is optionally clipped to ``±torque_limit`` and delayed by N samples; the observer
+with ``kinematic_law=False`` the kinematic law is left open — the velocity command is the
+reference's ``V_c = (v_r, ω_r)`` and its rate ``(v̇_r, ω̇_r)`` (the velocity loops alone, as the
+default cut of ``dmeda analyse loop``); the torque is optionally clipped to ``±torque_limit``
+and delayed by N samples; the observer
 is advanced with the control acceleration ``M̄⁻¹ B̄ τ`` of the applied torque (nominal
 parameters).  The ``fal`` ESO (α < 1) has no sampled form here: :class:`ModelError`.
 """
@@ -35,7 +38,8 @@ from .discrete import DiscreteESO, discretise_eso, observer_advance, observer_es
 from .discrete_control import MAX_DELAY_SAMPLES, run_step
 from .dme_da import dme_da_controller
 from .eso import design_eso
-from .kinematic import kinematic_law, kinematic_rate
+from .kinematic import kinematic_law as _kinematic_law
+from .kinematic import kinematic_rate
 from .plant import control_acceleration
 
 __all__ = ["DiscreteDmeDa", "discretise_dme_da"]
@@ -61,6 +65,8 @@ class DiscreteDmeDa:
         Names of the state (``z1_v, z1_omega, z2_v, z2_omega`` then the torque history).
     initial_state : ndarray
         The state ``ctrl_init`` writes (zeros).
+    kinematic_law : bool
+        Whether the kinematic law is closed (``False``: the velocity command from the reference).
     """
 
     ctrl_step: ca.Function
@@ -70,6 +76,7 @@ class DiscreteDmeDa:
     delay_samples: int
     states: Layout
     initial_state: np.ndarray
+    kinematic_law: bool = True
 
     @property
     def period(self) -> float:
@@ -95,7 +102,8 @@ class DiscreteDmeDa:
         """
         o, c = self.observers[0], self.config
         return [
-            f"DME-DA (Kanayama + ADRC velocity law), ESO beta1 = {c.eso.beta1:g}, beta2 = {c.eso.beta2:g},",
+            f"DME-DA ({'Kanayama' if self.kinematic_law else 'reference velocity command'} + ADRC "
+            f"velocity law), ESO beta1 = {c.eso.beta1:g}, beta2 = {c.eso.beta2:g},",
             f"{o.method} discretisation, {o.form} form, period {o.period!r} s; torque limit "
             f"{'none' if self.torque_limit is None else f'{self.torque_limit:g} N*m'}; delay: "
             f"{self.delay_samples} samples.",
@@ -129,6 +137,7 @@ def discretise_dme_da(
     config: Config | None = None,
     torque_limit: float | None = None,
     delay_samples: int = 0,
+    kinematic_law: bool = True,
 ) -> DiscreteDmeDa:
     """The robot's DME-DA controller as one discrete step (see the module text).
 
@@ -144,6 +153,9 @@ def discretise_dme_da(
         Symmetric torque clip [N·m].
     delay_samples : int
         Computation delay N (0 … :data:`~.discrete_control.MAX_DELAY_SAMPLES`).
+    kinematic_law : bool
+        Close the kinematic loop (default); ``False``: the velocity command from the
+        reference (``r[3:5]``, rate ``r[5:7]``), the measured pose unused.
 
     Returns
     -------
@@ -174,8 +186,10 @@ def discretise_dme_da(
     zhat = ca.vertcat(est[0][0][0], est[1][0][0], est[0][0][1], est[1][0][1])
     k = cfg.kinematic
     kin = (k.kx, k.ky, k.ktheta)
-    vc = kinematic_law(q, r, *kin)
-    dvc = kinematic_rate(q, vel, r, *kin)
+    if kinematic_law:
+        vc, dvc = _kinematic_law(q, r, *kin), kinematic_rate(q, vel, r, *kin)
+    else:
+        vc, dvc = r[3:5], r[5:7]
     ctrl = dme_da_controller(cfg)
     kf = ca.DM([cfg.dynamic.kv, cfg.dynamic.komega])
     tau, _ = ctrl.function(ca.SX.zeros(ctrl.function.numel_in(0)), vel, vc, dvc, zhat, kf)
@@ -192,4 +206,4 @@ def discretise_dme_da(
     z_next = [nxt[0][0], nxt[1][0], nxt[0][1], nxt[1][1]]
     s_next = ca.vertcat(*z_next, *seq[1:]) if N else ca.vertcat(*z_next)
     step = ca.Function("ctrl_step", [s, y, r], [applied, s_next], ["state", "y", "r"], ["u", "state_next"])
-    return DiscreteDmeDa(step, (obs, obs), cfg, lim, N, states, np.zeros(states.size))
+    return DiscreteDmeDa(step, (obs, obs), cfg, lim, N, states, np.zeros(states.size), bool(kinematic_law))

@@ -7,8 +7,8 @@ Sub-commands::
     dmeda analyse kinematic --v-ref V [--omega-ref W] [--kx --ky --ktheta] [--json]
     dmeda analyse loop      [--v-ref V] [--eso paper|recommended|config | --eso-beta1 B1 --eso-beta2 B2
                             | --eso-bandwidth W] [--coordinates acceleration|torque] [--outer-loop] [--json]
-    dmeda analyse loop      --model M --period T [--method zoh|tustin|euler] [--form predictive|current]
-                            [--delay-samples N] [--json]            (the sampled loop)
+    dmeda analyse loop      [--model M] --period T [--method zoh|tustin|euler] [--form predictive|current]
+                            [--delay-samples N] [--json]            (the sampled loop; the robot's too)
     dmeda analyse sampling  --model M [--periods LO:HI:N] [--method ...] [--form ...] [--delay-samples N]
                             [--max-phase-loss DEG] [--figure FILE] [--json]
 
@@ -344,16 +344,13 @@ def _loop(args: argparse.Namespace, config: Any) -> None:
     from ..analysis.report import eso_choice
 
     check_robot_options(args)
-    if check_sampled_arguments(args, is_robot_args(args)):
-        from .analyse_sampled import sampled_loop
-
-        sampled_loop(args, model_from_args(args))
-        return
+    sampled = check_sampled_arguments(args)
     ml = model_from_args(args)
     if not ml.is_robot:
         from .analyse_model import model_loop
+        from .analyse_sampled import sampled_loop
 
-        model_loop(args, ml)
+        (sampled_loop if sampled else model_loop)(args, ml)
         return
     config = ml.config
 
@@ -361,6 +358,11 @@ def _loop(args: argparse.Namespace, config: Any) -> None:
         gains = eso_gains(args.eso_beta1, args.eso_beta2, bandwidth=args.eso_bandwidth)
     else:
         gains = eso_choice(args.eso, config)
+    if sampled:
+        from .analyse_sampled_robot import sampled_robot_loop
+
+        sampled_robot_loop(args, config, gains)
+        return
     res = loop_analysis(
         config,
         v_ref=args.v_ref,

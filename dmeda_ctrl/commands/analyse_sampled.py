@@ -35,7 +35,7 @@ def add_sampled_arguments(parser: argparse.ArgumentParser) -> None:
     ----------
     parser : argparse.ArgumentParser
     """
-    g = parser.add_argument_group("sampled-data analysis (a model closed with ADRC)")
+    g = parser.add_argument_group("sampled-data analysis (a model closed with ADRC, or the robot's DME-DA)")
     g.add_argument(
         "--period",
         type=positive_float,
@@ -50,14 +50,12 @@ def add_sampled_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def check_sampled_arguments(args: argparse.Namespace, robot: bool) -> bool:
-    """Whether the sampled loop is asked for; refuse the options without ``--period`` or with the robot.
+def check_sampled_arguments(args: argparse.Namespace) -> bool:
+    """Whether the sampled loop is asked for; refuse the options without ``--period``.
 
     Parameters
     ----------
     args : argparse.Namespace
-    robot : bool
-        The model is the robot.
 
     Returns
     -------
@@ -66,7 +64,7 @@ def check_sampled_arguments(args: argparse.Namespace, robot: bool) -> bool:
     Raises
     ------
     AnalysisError
-        ``--method``/``--form``/``--delay-samples`` without ``--period``; ``--period`` with the robot.
+        ``--method``/``--form``/``--delay-samples`` without ``--period``.
     """
     given = [
         f"--{n.replace('_', '-')}"
@@ -77,11 +75,6 @@ def check_sampled_arguments(args: argparse.Namespace, robot: bool) -> bool:
         if given:
             raise AnalysisError(f"{given[0]} needs --period (the sampled-data analysis)")
         return False
-    if robot:
-        raise AnalysisError(
-            "--period: the sampled-data analysis needs a model closed with ADRC (--model cartpole or "
-            "FILE.py:FUNC); the robot's DME-DA is not supported"
-        )
     return True
 
 

@@ -1,0 +1,438 @@
+"""Sampled-data analysis of the robot's DME-DA (``dmeda analyse loop --period T``, the robot).
+
+The continuous analysis (:func:`~.loops.loop_analysis`) breaks the robot's velocity loops at
+the plant input, one channel at a time.  :func:`analyse_sampled_robot_loop` does the same for
+the sampled loop, per sample k (period T):
+
+* the plant of the error loop (:func:`~.error_models.tracking_error_loop`: the velocities, and
+  with ``outer_loop`` the robot-frame errors), linearised at the steady state on the straight
+  line (or the arc) and driven through a zero-order hold: ``x[k+1] = Φ x[k] + Γ τ_p[k]``;
+* the discrete DME-DA (:func:`~dmeda_ctrl.models.discrete_robot.discretise_dme_da`: the two
+  discrete ESO channels, the DME-DA law, optional computation delay) linearised at the same
+  point: ``s[k+1] = A_c s + B_y x``, ``τ_c[k] = C_c s + D_y x`` — without ``outer_loop`` the
+  kinematic law open (the velocity command the reference's), the pose frozen, as the
+  continuous default; with it the measured pose is the one whose frame errors are ``e``
+  (the error coordinates are time-invariant along the reference).
+
+The loop closes with ``τ_p = τ_c``; channel i is broken with the other closed,
+``L_i(z) = −e_iᵀ C (zI − A − B P_i C)⁻¹ B e_i`` as in the continuous analysis, in
+acceleration coordinates (``a = M̄⁻¹B̄ τ``, default) or in torques.  Its margins, peaks and
+bandwidths are :func:`~.sampled_loop.discrete_channel`'s (python-control on the exact bilinear
+image of ``L``); the poles are z-plane poles with their s-plane images ``ln(z)/T``.  The JSON
+has the continuous analysis's keys, plus ``closed_loop_poles_z`` and ``sampling``; as T → 0
+the margins tend to the continuous ones (the tests: 0.05° at T = 1e-5 s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from dmeda_ctrl.config import Config, ESOGains, default_config
+from dmeda_ctrl.errors import AnalysisError
+
+from .error_models import _pose_from_errors, tracking_error_loop
+from .loops import _CHANNELS, ChannelLoop
+from .sampled_loop import _s_plane, _verdict, discrete_channel
+from .sampled_margins import zoh_matrices
+
+__all__ = ["SampledRobotLoop", "SampledRobotAnalysis", "sampled_robot_loop", "analyse_sampled_robot_loop"]
+
+
+@dataclass(frozen=True, eq=False)
+class SampledRobotLoop:
+    """The robot's sampled loop cut at the plant input (:func:`sampled_robot_loop`).
+
+    Attributes
+    ----------
+    period : float
+        T [s].
+    A, B, C : ndarray
+        The loop ``ξ[k+1] = A ξ + B u_p``, ``u_c = C ξ`` in the cut coordinates (closes with
+        ``u_p = u_c``); ``ξ`` = plant states, then controller states.
+    Phi, Gamma : ndarray
+        The ZOH plant (torque input).
+    Ac, By, Cc, Dy : ndarray
+        The linearised discrete controller (input: the plant state).
+    state_names : tuple of str
+        Names of ``ξ``.
+    controller : DiscreteDmeDa
+        The discrete controller.
+    """
+
+    period: float
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    Phi: np.ndarray
+    Gamma: np.ndarray
+    Ac: np.ndarray
+    By: np.ndarray
+    Cc: np.ndarray
+    Dy: np.ndarray
+    state_names: tuple[str, ...]
+    controller: Any
+
+    def channel_matrices(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(A, B, C)`` of ``L_i``: channel *i* broken, the other closed.
+
+        Parameters
+        ----------
+        i : int
+            The channel.
+
+        Returns
+        -------
+        (ndarray, ndarray, ndarray)
+        """
+        n = self.B.shape[1]
+        e = np.zeros((n, 1))
+        e[i, 0] = 1.0
+        P = np.eye(n) - e @ e.T
+        return self.A + self.B @ P @ self.C, self.B @ e, -(e.T @ self.C)
+
+
+def _plant(el: Any, rows: np.ndarray, tau0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous plant (the error-loop rows *rows*) at the steady state, torque input."""
+    x, tau = ca.SX.sym("x", 9), ca.SX.sym("tau", 2)
+    xdot = el.open_f(x, tau, ca.DM.zeros(5))[0]
+    jac = ca.Function("robot_plant_jac", [x, tau], [ca.jacobian(xdot, x), ca.jacobian(xdot, tau)])
+    Jx, Jt = (np.asarray(ca.densify(m), dtype=float) for m in jac(el.x0, tau0))
+    if np.abs(Jx[np.ix_(rows, np.arange(5, 9))]).max() > 0:  # pragma: no cover - structural
+        raise AnalysisError("the plant rows of the error loop depend on the observer")
+    return Jx[np.ix_(rows, rows)], Jt[rows, :]
+
+
+def _controller(ctrl: Any, el: Any, outer_loop: bool, tau0: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``(Ac, By, Cc, Dy)`` of the discrete controller at the steady state (input: the plant state)."""
+    ref = ca.DM([0.0, 0.0, el.heading, el.v_ref, el.omega_ref, 0.0, 0.0])
+    s = ca.SX.sym("s", ctrl.n_state)
+    xp = ca.SX.sym("xp", 5 if outer_loop else 2)
+    if outer_loop:
+        y = ca.vertcat(_pose_from_errors(xp[0:3], ref), xp[3:5])
+    else:
+        y = ca.vertcat(ref[0:3], xp)
+    u, s_next = ctrl.ctrl_step(s, y, ref)
+    jac = ca.Function(
+        "robot_controller_jac",
+        [s, xp],
+        [ca.jacobian(s_next, s), ca.jacobian(s_next, xp), ca.jacobian(u, s), ca.jacobian(u, xp)],
+    )
+    s0 = np.concatenate([el.x0[5:9], np.tile(tau0, ctrl.delay_samples)])
+    x0 = el.x0[0:5] if outer_loop else el.x0[3:5]
+    return tuple(np.asarray(ca.densify(m), dtype=float) for m in jac(s0, x0))
+
+
+def sampled_robot_loop(
+    period: float,
+    method: str = "zoh",
+    form: str = "predictive",
+    delay_samples: int = 0,
+    *,
+    config: Config | None = None,
+    v_ref: float = 0.5,
+    omega_ref: float = 0.0,
+    heading: float = 0.0,
+    eso: ESOGains | None = None,
+    outer_loop: bool = False,
+    coordinates: str = "acceleration",
+) -> SampledRobotLoop:
+    """Build the robot's sampled loop (see the module text).
+
+    Parameters
+    ----------
+    period : float
+        T > 0 [s].
+    method, form : str
+        ESO discretisation.
+    delay_samples : int
+        Computation delay N.
+    config : Config, optional
+        Robot and gains (default configuration).
+    v_ref, omega_ref, heading : float
+        Operating point (straight line by default).
+    eso : ESOGains, optional
+        Observer gains (default ``config.eso``; linear only).
+    outer_loop : bool
+        Keep the kinematic loop closed.
+    coordinates : {"acceleration", "torque"}
+        Where to cut.
+
+    Returns
+    -------
+    SampledRobotLoop
+
+    Raises
+    ------
+    AnalysisError
+        Unknown coordinates.
+    ModelError
+        A ``fal`` ESO, bad period, method, form or delay.
+    """
+    from dmeda_ctrl.models.discrete_robot import discretise_dme_da
+
+    if coordinates not in _CHANNELS:
+        raise AnalysisError(f"coordinates must be one of {sorted(_CHANNELS)}, got {coordinates!r}")
+    cfg = config or default_config()
+    if eso is not None:
+        cfg = dataclasses.replace(cfg, eso=eso)
+    el = tracking_error_loop(cfg, v_ref, omega_ref, heading, cfg.eso, outer_loop=outer_loop)
+    ctrl = discretise_dme_da(
+        period, method, form, config=cfg, delay_samples=delay_samples, kinematic_law=outer_loop
+    )
+    tau0 = np.asarray(el.open_f(el.x0, ca.DM.zeros(2), ca.DM.zeros(5))[1], dtype=float).ravel()
+    rows = np.arange(5) if outer_loop else np.arange(3, 5)
+    Ap, Bp = _plant(el, rows, tau0)
+    Phi, Gamma = zoh_matrices(Ap, Bp, ctrl.period)
+    Ac, By, Cc, Dy = _controller(ctrl, el, outer_loop, tau0)
+    nx, ns = Phi.shape[0], Ac.shape[0]
+    A = np.block([[Phi, np.zeros((nx, ns))], [By, Ac]])
+    B = np.vstack([Gamma, np.zeros((ns, 2))])
+    C = np.hstack([Dy, Cc])
+    if coordinates == "acceleration":
+        M = np.asarray(el.input_matrix, dtype=float)
+        B, C = B @ np.linalg.inv(M), M @ C
+    names = (*(el.state_names[k] for k in rows), *ctrl.states.names)
+    return SampledRobotLoop(ctrl.period, A, B, C, Phi, Gamma, Ac, By, Cc, Dy, tuple(names), ctrl)
+
+
+@dataclass(frozen=True)
+class SampledRobotAnalysis:
+    """Margins and poles of the robot's sampled loop (:func:`analyse_sampled_robot_loop`).
+
+    Attributes
+    ----------
+    period : float
+        T [s].
+    method, form : str
+        ESO discretisation.
+    delay_samples : int
+        Computation delay N.
+    verdict, reason : str
+        ``"stable"``, ``"marginal"`` or ``"unstable"`` (pole moduli) and why.
+    poles_z : ndarray of complex
+        Closed-loop z-plane poles, by decreasing modulus.
+    channels : tuple of ChannelLoop
+        One per cut channel (``L`` discrete, ``dt = T``).
+    coordinates : str
+        ``"acceleration"`` or ``"torque"``.
+    outer_loop : bool
+        Whether the kinematic loop is closed.
+    eso : ESOGains
+        Observer gains.
+    v_ref, omega_ref : float
+        Operating point.
+    observer_poles_z : ndarray of complex
+        Error poles of one discrete ESO channel.
+    observer_stable : bool
+        Exact Schur–Cohn test of the observer.
+    state_names : tuple of str
+        Plant and controller states.
+    notes : tuple of str
+        Remarks.
+    """
+
+    period: float
+    method: str
+    form: str
+    delay_samples: int
+    verdict: str
+    reason: str
+    poles_z: np.ndarray
+    channels: tuple[ChannelLoop, ...]
+    coordinates: str
+    outer_loop: bool
+    eso: ESOGains
+    v_ref: float
+    omega_ref: float
+    observer_poles_z: np.ndarray
+    observer_stable: bool
+    state_names: tuple[str, ...]
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def stable(self) -> bool:
+        """Every closed-loop pole strictly inside the unit circle."""
+        return self.verdict == "stable"
+
+    @property
+    def poles_s(self) -> np.ndarray:
+        """s-plane equivalents ``ln(z)/T`` (principal branch; ``−inf`` for z = 0)."""
+        return _s_plane(self.poles_z, self.period)
+
+    def channel(self, name: str) -> ChannelLoop:
+        """The loop of one channel by name.
+
+        Parameters
+        ----------
+        name : str
+            ``"v"``, ``"omega"``, ``"tau_r"`` or ``"tau_l"``.
+
+        Returns
+        -------
+        ChannelLoop
+        """
+        for c in self.channels:
+            if c.channel == name:
+                return c
+        raise AnalysisError(f"no channel {name!r}; channels are {[c.channel for c in self.channels]}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form: the keys of the continuous robot analysis, plus ``closed_loop_poles_z`` and ``sampling``.
+
+        Returns
+        -------
+        dict
+        """
+        s = self.poles_s
+        fin = np.isfinite(s.real)
+        return {
+            "stable": self.stable,
+            "verdict": self.verdict,
+            "reason": self.reason,
+            "closed_loop_poles": [[float(p.real) if f else None, float(p.imag)] for p, f in zip(s, fin)],
+            "closed_loop_poles_z": [[float(p.real), float(p.imag)] for p in self.poles_z],
+            "coordinates": self.coordinates,
+            "outer_loop": self.outer_loop,
+            "eso": {
+                "beta1": self.eso.beta1,
+                "beta2": self.eso.beta2,
+                "alpha": self.eso.alpha,
+                "delta": self.eso.delta,
+            },
+            "v_ref": self.v_ref,
+            "omega_ref": self.omega_ref,
+            "states": list(self.state_names),
+            "channels": {c.channel: c.to_dict() for c in self.channels},
+            "sampling": {
+                "period_s": self.period,
+                "method": self.method,
+                "form": self.form,
+                "delay_samples": self.delay_samples,
+                "nyquist_rad_s": math.pi / self.period,
+                "pole_planes": {"closed_loop_poles": "s = ln(z)/T", "closed_loop_poles_z": "z"},
+                "observer_poles_z": [[float(p.real), float(p.imag)] for p in self.observer_poles_z],
+                "observer_stable": self.observer_stable,
+            },
+            "notes": list(self.notes),
+        }
+
+
+def analyse_sampled_robot_loop(
+    period: float,
+    method: str = "zoh",
+    form: str = "predictive",
+    delay_samples: int = 0,
+    *,
+    config: Config | None = None,
+    v_ref: float = 0.5,
+    omega_ref: float = 0.0,
+    eso: ESOGains | None = None,
+    outer_loop: bool = False,
+    coordinates: str = "acceleration",
+    omega: np.ndarray | None = None,
+) -> SampledRobotAnalysis:
+    """Poles, verdict and per-channel margins of the robot's sampled loop (see the module text).
+
+    Parameters
+    ----------
+    period : float
+        T > 0 [s].
+    method, form : str
+        ESO discretisation.
+    delay_samples : int
+        Computation delay N ≥ 0.
+    config : Config, optional
+        Robot and gains.
+    v_ref, omega_ref : float
+        Operating point.
+    eso : ESOGains, optional
+        Observer gains (default ``config.eso``).
+    outer_loop : bool
+        Keep the kinematic loop closed.
+    coordinates : {"acceleration", "torque"}
+        Where to cut.
+    omega : ndarray, optional
+        Grid of the peaks [rad/s] within (0, π/T] (default 3000 log-spaced points from
+        ``min(1e-3, 1e-6 π/T)`` to π/T).
+
+    Returns
+    -------
+    SampledRobotAnalysis
+        An unstable loop (an Euler ESO beyond ω_o T = 2) is a result, not an error.
+
+    Raises
+    ------
+    AnalysisError
+        Unknown coordinates, a grid beyond Nyquist.
+    ModelError
+        A ``fal`` ESO, bad period, method, form or delay.
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.analysis.sampled_robot import analyse_sampled_robot_loop
+    >>> res = analyse_sampled_robot_loop(1e-3)
+    >>> [c.channel for c in res.channels], res.stable
+    (['v', 'omega'], True)
+    """
+    sl = sampled_robot_loop(
+        period,
+        method,
+        form,
+        delay_samples,
+        config=config,
+        v_ref=v_ref,
+        omega_ref=omega_ref,
+        eso=eso,
+        outer_loop=outer_loop,
+        coordinates=coordinates,
+    )
+    T = sl.period
+    nyq = math.pi / T
+    if omega is None:
+        grid = np.logspace(math.log10(min(1e-3, 1e-6 * nyq)), math.log10(nyq), 3000)
+    else:
+        grid = np.asarray(omega, dtype=float)
+        if grid.size == 0 or not np.all((grid > 0) & (grid <= nyq * (1 + 1e-12))):
+            raise AnalysisError(f"the frequency grid must lie in (0, pi/T = {nyq:.6g}] rad/s")
+    verdict, reason, poles = _verdict(sl.A + sl.B @ sl.C, sl.state_names, T)
+    chans = tuple(
+        discrete_channel(name, T, *sl.channel_matrices(i), grid)
+        for i, name in enumerate(_CHANNELS[coordinates])
+    )
+    obs = sl.controller.observer
+    notes = (
+        []
+        if obs.is_stable
+        else [f"the {obs.method} ESO is unstable (pole modulus {obs.spectral_radius:.4g})"]
+    )
+    notes.extend(
+        f"L_{c.channel} has {c.open_loop_rhp_poles} open-loop pole(s) outside the unit circle: read PM/GM "
+        "with the Nyquist plot"
+        for c in chans
+        if c.open_loop_rhp_poles
+    )
+    return SampledRobotAnalysis(
+        period=T,
+        method=obs.method,
+        form=obs.form,
+        delay_samples=sl.controller.delay_samples,
+        verdict=verdict,
+        reason=reason,
+        poles_z=poles,
+        channels=chans,
+        coordinates=coordinates,
+        outer_loop=bool(outer_loop),
+        eso=sl.controller.config.eso,
+        v_ref=float(v_ref),
+        omega_ref=float(omega_ref),
+        observer_poles_z=obs.poles(),
+        observer_stable=bool(obs.is_stable),
+        state_names=sl.state_names,
+        notes=tuple(notes),
+    )
