@@ -265,6 +265,13 @@ class SampledRobotAnalysis:
         """s-plane equivalents ``ln(z)/T`` (principal branch; ``−inf`` for z = 0)."""
         return _s_plane(self.poles_z, self.period)
 
+    @property
+    def min_damping(self) -> float:
+        """Smallest damping ratio ``−Re s/|s|`` of the oscillatory s-equivalent poles (1 if none)."""
+        s = self.poles_s
+        s = s[np.isfinite(s.real) & (np.abs(s.imag) > 1e-9 * np.maximum(1.0, np.abs(s)))]
+        return float((-s.real / np.abs(s)).min()) + 0.0 if s.size else 1.0
+
     def channel(self, name: str) -> ChannelLoop:
         """The loop of one channel by name.
 

@@ -306,6 +306,8 @@ class SamplingSweep:
         ω_o [rad/s] (NaN without a bandwidth design).
     max_phase_loss_deg : float
         The rule's allowed loss.
+    channel : str or None
+        The channel the rows report when the loop has several (the robot's), else None.
     """
 
     name: str
@@ -317,6 +319,7 @@ class SamplingSweep:
     continuous_gain_crossover_rad_s: float
     observer_bandwidth: float
     max_phase_loss_deg: float
+    channel: str | None = None
 
     @property
     def methods(self) -> tuple[str, ...]:
@@ -406,8 +409,10 @@ class SamplingSweep:
                 "recommended_rate_hz": None if T is None else 1.0 / T,
             }
         rec = self.recommendation
+        chan = {} if self.channel is None else {"channel": self.channel}
         return {
             "model": self.name,
+            **chan,
             "form": self.form,
             "delay_samples": self.delay_samples,
             "periods_s": list(self.periods),
@@ -587,7 +592,9 @@ def sampling_figure(sweep: SamplingSweep) -> Any:
     ax.set_xlabel("sample period T [s]")
     ax.set_ylabel("phase margin [deg]")
     ax.set_title(
-        f"{sweep.name}: sampled-loop phase margin ({sweep.form} observer; hollow: unstable)", fontsize=10
+        f"{sweep.name}{'' if sweep.channel is None else f' ({sweep.channel})'}: sampled-loop phase margin "
+        f"({sweep.form} observer; hollow: unstable)",
+        fontsize=10,
     )
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)

@@ -275,6 +275,21 @@ def test_loop_period_of_the_robot_has_the_continuous_keys_and_converges(capsys):
     assert [row.split()[0] for row in lines[4:6]] == ["v", "omega"]
 
 
+def test_sampling_sweep_of_the_robot(capsys):
+    """The robot (default model): its v channel's rows, the 5-deg rule at 1 ms (2.6 deg lost;
+    5.2 at 2 ms), the channel named in the JSON and the text."""
+    args = ("sampling", "--periods", "5e-4:2e-3:3", "--method", "zoh")
+    d = json.loads(_main_json(capsys, *args))
+    assert d["model"] == "robot" and d["channel"] == "v" and d["continuous"]["observer_bandwidth_rad_s"] == 40
+    rows = d["methods"]["zoh"]["rows"]
+    assert [r["period_s"] for r in rows] == pytest.approx([5e-4, 1e-3, 2e-3])
+    assert rows[1]["phase_loss_deg"] < 5.0 < rows[2]["phase_loss_deg"]
+    assert d["recommended"]["period_s"] == pytest.approx(1e-3)
+    assert main(["analyse", *args]) == 0
+    out, _ = capsys.readouterr()
+    assert out.startswith("robot (channel v): continuous PM 79.8 deg at w_gc 99.61 rad/s, w_o 40 rad/s")
+
+
 def test_loop_period_unstable_euler_is_a_result(capsys):
     assert main(["analyse", "loop", "--model", "cartpole", "--period", "0.3", "--method", "euler"]) == 0
     out, _ = capsys.readouterr()
@@ -313,7 +328,7 @@ def test_sampling_sweep_writes_its_figure(capsys, tmp_path):
             ("loop", "--model", f"{PLANTS}:p_controlled_msd", "--period", "0.01"),
             "discretise needs an ADRCLoop",
         ),
-        (("sampling",), "analyse sampling needs a model closed with ADRC"),
+        (("sampling", "--periods", "0:1:3"), "LO"),
         (("sampling", "--model", "cartpole", "--periods", "1:0.1:3"), "LO > HI"),
         (("sampling", "--model", "cartpole", "--figure", "f.xyz"), "--figure: unsupported format 'xyz'"),
         (("sampling", "--model", "cartpole", "--max-phase-loss", "-1"), "expected finite number > 0"),

@@ -133,8 +133,8 @@ def add_sampling_parser(sub: Any, common: Any, add_model_arguments: Any) -> None
     """
     p = sub.add_parser(
         "sampling",
-        help="sweep the sample period of a model's ADRC: margins, damping, a recommended rate",
-        description="Analyse the sampled loop (discrete controller, ZOH plant) of --model at a range of "
+        help="sweep the sample period of a model's ADRC (or the robot's DME-DA): margins, damping, a recommended rate",
+        description="Analyse the sampled loop (discrete controller, ZOH plant) of --model (default: the robot) at a range of "
         "periods per observer discretisation; report phase margin, damping, the largest stable w_o T and "
         "a recommended period by a stated rule.",
     )
@@ -171,23 +171,23 @@ def _sampling(args: argparse.Namespace, config: Any) -> None:
     from .model_options import is_robot_args, model_from_args
 
     del config
-    if is_robot_args(args):
-        raise AnalysisError(
-            "analyse sampling needs a model closed with ADRC (--model cartpole or FILE.py:FUNC); the robot's "
-            "DME-DA is not supported"
-        )
     if args.figure:
         _check_figure_format(args.figure)
     periods = None if args.periods is None else [float(t) for t in parse_sweep_range(args.periods)]
     ml = model_from_args(args)
-    sweep = sampling_sweep(
-        ml,
+    options = (
         periods,
         tuple(dict.fromkeys(args.method or METHODS)),
         args.form,
         args.delay_samples,
         DEFAULT_MAX_PHASE_LOSS_DEG if args.max_phase_loss is None else args.max_phase_loss,
     )
+    if is_robot_args(args):
+        from ..analysis.sampling_robot import robot_sampling_sweep
+
+        sweep = robot_sampling_sweep(*options, config=ml.config)
+    else:
+        sweep = sampling_sweep(ml, *options)
     payload = sweep.to_dict()
     if args.figure:
         from ..models.plots import save_figure
@@ -214,7 +214,8 @@ def _check_figure_format(path: str) -> None:
 def _sampling_text(sweep: Any, payload: dict[str, Any]) -> str:
     c = payload["continuous"]
     lines = [
-        f"{sweep.name}: continuous PM {c['phase_margin_deg']:.4g} deg at w_gc {c['gain_crossover_rad_s']:.4g} "
+        f"{sweep.name}{'' if sweep.channel is None else f' (channel {sweep.channel})'}: continuous PM "
+        f"{c['phase_margin_deg']:.4g} deg at w_gc {c['gain_crossover_rad_s']:.4g} "
         f"rad/s, w_o {c['observer_bandwidth_rad_s']:.4g} rad/s; {sweep.form} observer, delay "
         f"{sweep.delay_samples} samples",
     ]
