@@ -43,6 +43,28 @@ def test_torque_is_the_continuous_loops_and_the_eso_is_the_discrete_recursion():
             np.testing.assert_allclose(z_next[[ch, ch + 2]], expect, rtol=1e-12, atol=1e-12)
 
 
+def test_kinematic_law_open_takes_the_reference_velocities():
+    """kinematic_law=False: the command ignores the measured pose; on the reference (zero frame
+    errors, the reference velocities) the kinematic law gives V_c = (v_r, ω_r) and
+    V̇_c = (v̇_r, ω̇_r), so both steps agree there (1e-12) and differ off it."""
+    loop = closed_loop(reference="circle")
+    closed, opened = discretise_dme_da(2e-3), discretise_dme_da(2e-3, kinematic_law=False)
+    assert opened.kinematic_law is False and "reference velocity command" in opened.describe()[0]
+    assert "Kanayama" in closed.describe()[0]
+    rng = np.random.default_rng(8)
+    for t in (0.5, 3.0, 7.5):
+        r = loop.reference.evaluate(t)
+        z = rng.normal(0, 0.5, 4)
+        y = np.r_[r[0:5]]
+        u1, s1 = (np.asarray(v).ravel() for v in closed.ctrl_step(z, y, r))
+        u0, s0 = (np.asarray(v).ravel() for v in opened.ctrl_step(z, y, r))
+        np.testing.assert_allclose(u0, u1, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(s0, s1, rtol=1e-12, atol=1e-12)
+        off = y + np.r_[rng.normal(0, 0.1, 3), 0.0, 0.0]
+        assert np.array_equal(np.asarray(opened.ctrl_step(z, off, r)[0]).ravel(), u0)
+        assert np.abs(np.asarray(closed.ctrl_step(z, off, r)[0]).ravel() - u1).max() > 1e-3
+
+
 def test_limit_delay_and_layout():
     c = discretise_dme_da(1e-3, torque_limit=2.0, delay_samples=2)
     assert c.states.names[4:] == ("tau_r_hist0", "tau_l_hist0", "tau_r_hist1", "tau_l_hist1")
