@@ -185,7 +185,10 @@ def sampled_robot_loop(
     ctrl = discretise_dme_da(
         period, method, form, config=cfg, delay_samples=delay_samples, kinematic_law=outer_loop
     )
-    tau0 = np.asarray(el.open_f(el.x0, ca.DM.zeros(2), ca.DM.zeros(5))[1], dtype=float).ravel()
+    open_f = el.open_f
+    if open_f is None:  # pragma: no cover - tracking_error_loop always builds it
+        raise AnalysisError("the error loop has no open form to cut")
+    tau0 = np.asarray(open_f(el.x0, ca.DM.zeros(2), ca.DM.zeros(5))[1], dtype=float).ravel()
     rows = np.arange(5) if outer_loop else np.arange(3, 5)
     Ap, Bp = _plant(el, rows, tau0)
     Phi, Gamma = zoh_matrices(Ap, Bp, ctrl.period)

@@ -101,10 +101,9 @@ def robot_sampling_sweep(
     gains = eso or cfg.eso
     design = design_eso(2, 1.0, beta=(gains.beta1, gains.beta2))
     w_o = robot_observer_bandwidth(gains)
-    if periods is None:
-        w = w_o if math.isfinite(w_o) else float(np.abs(design.poles()).max())
-        periods = np.logspace(math.log10(0.01 / w), math.log10(3.0 / w), 13)
-    Ts = np.sort(np.asarray(periods, dtype=float).ravel())
+    w = w_o if math.isfinite(w_o) else float(np.abs(design.poles()).max())
+    swept = np.logspace(math.log10(0.01 / w), math.log10(3.0 / w), 13) if periods is None else periods
+    Ts = np.sort(np.asarray(swept, dtype=float).ravel())
     if Ts.size == 0 or not np.all(np.isfinite(Ts) & (Ts > 0)):
         raise AnalysisError("the periods must be finite and > 0 (at least one)")
     if not methods:
@@ -112,13 +111,24 @@ def robot_sampling_sweep(
     if not (math.isfinite(max_phase_loss_deg) and max_phase_loss_deg > 0):
         raise AnalysisError(f"the allowed phase loss must be > 0, got {max_phase_loss_deg!r}")
     check_limit("batch", Ts.size * len(methods), f"{Ts.size} periods x {len(methods)} methods")
-    point = dict(config=cfg, v_ref=v_ref, omega_ref=omega_ref, eso=gains, outer_loop=outer_loop)
-    cont = max(loop_analysis(**point, coordinates=coordinates).channels, key=lambda c: c.gain_crossover_rad_s)
+    cont_loop = loop_analysis(
+        cfg, v_ref, omega_ref, eso=gains, outer_loop=outer_loop, coordinates=coordinates
+    )
+    cont = max(cont_loop.channels, key=lambda c: c.gain_crossover_rad_s)
     rows = []
     for m in methods:
         for T in Ts:
             res = analyse_sampled_robot_loop(
-                float(T), m, form, delay_samples, **point, coordinates=coordinates
+                float(T),
+                m,
+                form,
+                delay_samples,
+                config=cfg,
+                v_ref=v_ref,
+                omega_ref=omega_ref,
+                eso=gains,
+                outer_loop=outer_loop,
+                coordinates=coordinates,
             )
             c = res.channel(cont.channel)
             rows.append(
