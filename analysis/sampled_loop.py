@@ -185,8 +185,8 @@ def sampled_loop(
 
     if ml.is_robot or ml.loop is None:
         raise AnalysisError(
-            "the sampled-data analysis (--period) needs an ADRC loop (--model cartpole or FILE.py:FUNC); "
-            "the robot's DME-DA is not supported"
+            "sampled_loop needs an ADRC loop (--model cartpole or FILE.py:FUNC); the robot's DME-DA is "
+            "analysed by analysis.sampled_robot.analyse_sampled_robot_loop"
         )
     ctrl = discretise(ml.loop, period, method, form, delay_samples=delay_samples)
     Ap, Bp, Cp = _plant(ml)
@@ -466,7 +466,7 @@ def analyse_sampled_loop(
     Raises
     ------
     AnalysisError
-        The robot, a grid beyond Nyquist.
+        The robot (see :func:`~.sampled_robot.analyse_sampled_robot_loop`), a grid beyond Nyquist.
     ModelError
         Bad period, method, form, delay; not an ADRC loop.
     """

@@ -500,7 +500,8 @@ def sampling_sweep(
     Raises
     ------
     AnalysisError
-        No periods or methods, a non-positive period or loss, the robot.
+        No periods or methods, a non-positive period or loss, the robot (see
+        :func:`~.sampling_robot.robot_sampling_sweep`).
     LimitError
         More analyses than the ``batch`` limit.
     """
