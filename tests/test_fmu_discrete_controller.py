@@ -150,8 +150,8 @@ def test_robot_controller_fmu_with_the_robot_plant_fmu_equals_track_period(tmp_p
     """The robot's discrete DME-DA (zoh, T = 10 ms, one sample of delay) as a controller FMU
     and the robot plant FMU (CS, RK4 at T/4) stepped together by hand on the circle from a
     0.1 m lateral offset equal simulate_sampled_robot (what ``dmeda track --period T --dt T/4``
-    runs: the same RK4 substeps) to 1e-9 over 200 samples (2 s); the FMU's torques equal the
-    toolbox's bit for bit over the first samples' measurements."""
+    runs: the same RK4 substeps) to 1e-9 over 200 samples (2 s; measured: bit for bit); the
+    first two torques (the same inputs) bit for bit."""
     from dmeda_ctrl.fmu.export import export_plant_fmu
     from dmeda_ctrl.models.closed_loop import closed_loop
     from dmeda_ctrl.models.discrete_robot import discretise_dme_da
