@@ -454,6 +454,14 @@ def test_export_model_controller_runs_against_the_toolbox_loop(cli, tmp_path):
         (["--kind", "plant", "--period", "0.01"], "--period applies to --kind controller"),
         (["--kind", "controller", "--period", "0.01", "--interface", "me"], "drop --interface me"),
         (
+            ["--kind", "controller", "--period", "0.06", "--method", "euler"],
+            "the euler observer is unstable at --period 0.06 (pole modulus 1.4)",
+        ),
+        (
+            ["--model", "cartpole", "--kind", "controller", "--period", "0.3", "--method", "euler"],
+            "the euler observer is unstable at --period 0.3",
+        ),
+        (
             ["--model", "cartpole", "--kind", "controller", "--period", "0.01", "--interface", "me"],
             "--period exports a Co-Simulation FMU (its communication step is T): drop --interface me",
         ),

@@ -298,13 +298,7 @@ def _export_discrete_controller(args: argparse.Namespace, kind: str, config: Any
     DME-DA started like ``dmeda track --period T``
     (:func:`~dmeda_ctrl.fmu.discrete_controller.robot_discrete_controller`).
     """
-    import dataclasses
-
-    import numpy as np
-
     from ..fmu.discrete_controller import export_discrete_controller_fmu
-    from ..models.adrc import ADRCLoop
-    from ..models.discrete_control import discretise
     from ..models.model_file import identifier_from
 
     if kind != "controller":
@@ -317,36 +311,45 @@ def _export_discrete_controller(args: argparse.Namespace, kind: str, config: Any
         raise FMUInputError("--fixed-step does not apply with --period: the FMU steps at T")
     check_robot_options(args)
     check_period_args(args)
-    if is_robot_args(args):
-        from ..fmu.discrete_controller import robot_discrete_controller
+    ctrl = _discrete_controller(args, config)
+    obs = ctrl.observer
+    if not obs.is_stable:
+        raise FMUInputError(
+            f"the {obs.method} observer is unstable at --period {args.period:g} (pole modulus "
+            f"{obs.spectral_radius:.3g}); use --method zoh or a shorter period"
+        )
+    return export_discrete_controller_fmu(ctrl, args.out, fmi=args.fmi, identifier=identifier_from(args.out))
 
-        robot = robot_discrete_controller(
+
+def _discrete_controller(args: argparse.Namespace, config: Any) -> Any:
+    """The discrete controller of ``fmu export --kind controller --period T`` (robot or --model)."""
+    import dataclasses
+
+    import numpy as np
+
+    from ..fmu.discrete_controller import robot_discrete_controller
+    from ..models.adrc import ADRCLoop
+    from ..models.discrete_control import discretise
+
+    method, form, delay = args.method or "zoh", args.form or "predictive", args.delay_samples or 0
+    if is_robot_args(args):
+        return robot_discrete_controller(
             args.period,
-            args.method or "zoh",
-            args.form or "predictive",
+            method,
+            form,
             reference=args.reference or "circle",
             config=config,
-            delay_samples=args.delay_samples or 0,
-        )
-        return export_discrete_controller_fmu(
-            robot, args.out, fmi=args.fmi, identifier=identifier_from(args.out)
+            delay_samples=delay,
         )
     ml = model_from_args(args)
     if not isinstance(ml.loop, ADRCLoop):
         raise FMUInputError(
             f"{ml.name}: --period discretises an ADRC loop's controller; this loop is not one"
         )
-    ctrl = discretise(
-        ml.loop,
-        args.period,
-        args.method or "zoh",
-        args.form or "predictive",
-        delay_samples=args.delay_samples or 0,
-    )
+    ctrl = discretise(ml.loop, args.period, method, form, delay_samples=delay)
     n_plant = ml.loop.states.group("plant").size
     x0 = np.asarray(ml.x0, dtype=float)  # a loop closed here always has its operating point
-    ctrl = dataclasses.replace(ctrl, initial_state=ctrl.state_from_observer(x0[n_plant:]))
-    return export_discrete_controller_fmu(ctrl, args.out, fmi=args.fmi, identifier=identifier_from(args.out))
+    return dataclasses.replace(ctrl, initial_state=ctrl.state_from_observer(x0[n_plant:]))
 
 
 def _export_model_loop(args: argparse.Namespace, kind: str, common: dict[str, Any]) -> Any:
