@@ -253,6 +253,43 @@ def test_loop_period_gives_the_sampled_margins(capsys):
     assert 0.95 * gm_c < ch["gain_margin"] < gm_c and 0.95 * w_c < ch["phase_crossover_rad_s"] < w_c
 
 
+def test_loop_period_of_the_robot_has_the_continuous_keys_and_converges(capsys):
+    """The robot (default model) with --period: every key of its continuous ``analyse loop``
+    JSON (each channel's too), the sampling block and z-plane poles; at T = 1e-5 s each channel's
+    PM within 0.05 deg of the continuous one beside it; the text names both."""
+    cont = json.loads(_main_json(capsys, "loop", "--coordinates", "torque"))
+    d = json.loads(_main_json(capsys, "loop", "--coordinates", "torque", "--period", "1e-5"))
+    assert set(cont) <= set(d) and list(d["channels"]) == list(cont["channels"]) == ["tau_r", "tau_l"]
+    assert d["sampling"]["period_s"] == 1e-5 and d["sampling"]["method"] == "zoh"
+    assert d["coordinates"] == "torque" and d["eso"] == cont["eso"] and d["notes"] == cont["notes"]
+    assert len(d["closed_loop_poles_z"]) == len(d["closed_loop_poles"]) == len(cont["closed_loop_poles"])
+    for name, c in cont["channels"].items():
+        ch = d["channels"][name]
+        assert set(c) <= set(ch) and ch["continuous_phase_margin_deg"] == c["phase_margin_deg"]
+        assert 0 < ch["phase_margin_loss_deg"] <= 0.05
+    assert main(["analyse", "loop", "--period", "1e-3", "--delay-samples", "1", "--outer-loop"]) == 0
+    out, _ = capsys.readouterr()
+    lines = out.splitlines()
+    assert lines[0].startswith("robot: sampled at T = 0.001 s (zoh predictive ESO, delay 1 samples")
+    assert "(kinematic loop closed)" in lines[0] and lines[1].startswith("stable: slowest pole z = ")
+    assert [row.split()[0] for row in lines[4:6]] == ["v", "omega"]
+
+
+def test_sampling_sweep_of_the_robot(capsys):
+    """The robot (default model): its v channel's rows, the 5-deg rule at 1 ms (2.6 deg lost;
+    5.2 at 2 ms), the channel named in the JSON and the text."""
+    args = ("sampling", "--periods", "5e-4:2e-3:3", "--method", "zoh")
+    d = json.loads(_main_json(capsys, *args))
+    assert d["model"] == "robot" and d["channel"] == "v" and d["continuous"]["observer_bandwidth_rad_s"] == 40
+    rows = d["methods"]["zoh"]["rows"]
+    assert [r["period_s"] for r in rows] == pytest.approx([5e-4, 1e-3, 2e-3])
+    assert rows[1]["phase_loss_deg"] < 5.0 < rows[2]["phase_loss_deg"]
+    assert d["recommended"]["period_s"] == pytest.approx(1e-3)
+    assert main(["analyse", *args]) == 0
+    out, _ = capsys.readouterr()
+    assert out.startswith("robot (channel v): continuous PM 79.8 deg at w_gc 99.61 rad/s, w_o 40 rad/s")
+
+
 def test_loop_period_unstable_euler_is_a_result(capsys):
     assert main(["analyse", "loop", "--model", "cartpole", "--period", "0.3", "--method", "euler"]) == 0
     out, _ = capsys.readouterr()
@@ -281,7 +318,8 @@ def test_sampling_sweep_writes_its_figure(capsys, tmp_path):
 @pytest.mark.parametrize(
     ("args", "match"),
     [
-        (("loop", "--period", "0.01"), "--period: the sampled-data analysis needs a model closed with ADRC"),
+        (("loop", "--period", "0.01", "--coordinates", "wheel"), "invalid choice"),
+        (("loop", "--method", "euler"), "--method needs --period"),
         (("loop", "--model", "cartpole", "--method", "euler"), "--method needs --period"),
         (("loop", "--model", "cartpole", "--delay-samples", "1"), "--delay-samples needs --period"),
         (("loop", "--model", "cartpole", "--period", "0"), "expected finite number > 0"),
@@ -290,7 +328,7 @@ def test_sampling_sweep_writes_its_figure(capsys, tmp_path):
             ("loop", "--model", f"{PLANTS}:p_controlled_msd", "--period", "0.01"),
             "discretise needs an ADRCLoop",
         ),
-        (("sampling",), "analyse sampling needs a model closed with ADRC"),
+        (("sampling", "--periods", "0:1:3"), "LO"),
         (("sampling", "--model", "cartpole", "--periods", "1:0.1:3"), "LO > HI"),
         (("sampling", "--model", "cartpole", "--figure", "f.xyz"), "--figure: unsupported format 'xyz'"),
         (("sampling", "--model", "cartpole", "--max-phase-loss", "-1"), "expected finite number > 0"),

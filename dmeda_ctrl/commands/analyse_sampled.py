@@ -35,7 +35,7 @@ def add_sampled_arguments(parser: argparse.ArgumentParser) -> None:
     ----------
     parser : argparse.ArgumentParser
     """
-    g = parser.add_argument_group("sampled-data analysis (a model closed with ADRC)")
+    g = parser.add_argument_group("sampled-data analysis (a model closed with ADRC, or the robot's DME-DA)")
     g.add_argument(
         "--period",
         type=positive_float,
@@ -50,14 +50,12 @@ def add_sampled_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def check_sampled_arguments(args: argparse.Namespace, robot: bool) -> bool:
-    """Whether the sampled loop is asked for; refuse the options without ``--period`` or with the robot.
+def check_sampled_arguments(args: argparse.Namespace) -> bool:
+    """Whether the sampled loop is asked for; refuse the options without ``--period``.
 
     Parameters
     ----------
     args : argparse.Namespace
-    robot : bool
-        The model is the robot.
 
     Returns
     -------
@@ -67,7 +65,7 @@ def check_sampled_arguments(args: argparse.Namespace, robot: bool) -> bool:
     Raises
     ------
     AnalysisError
-        ``--method``/``--form``/``--delay-samples`` without ``--period``; ``--period`` with the robot.
+        ``--method``/``--form``/``--delay-samples`` without ``--period``.
     """
     given = [
         f"--{n.replace('_', '-')}"
@@ -78,11 +76,6 @@ def check_sampled_arguments(args: argparse.Namespace, robot: bool) -> bool:
         if given:
             raise AnalysisError(f"{given[0]} needs --period (the sampled-data analysis)")
         return False
-    if robot:
-        raise AnalysisError(
-            "--period: the sampled-data analysis needs a model closed with ADRC (--model cartpole or "
-            "FILE.py:FUNC); the robot's DME-DA is not supported"
-        )
     return True
 
 
@@ -141,8 +134,8 @@ def add_sampling_parser(sub: Any, common: Any, add_model_arguments: Any) -> None
     """
     p = sub.add_parser(
         "sampling",
-        help="sweep the sample period of a model's ADRC: margins, damping, a recommended rate",
-        description="Analyse the sampled loop (discrete controller, ZOH plant) of --model at a range of "
+        help="sweep the sample period of a model's ADRC (or the robot's DME-DA): margins, damping, a recommended rate",
+        description="Analyse the sampled loop (discrete controller, ZOH plant) of --model (default: the robot) at a range of "
         "periods per observer discretisation; report phase margin, damping, the largest stable w_o T and "
         "a recommended period by a stated rule.",
     )
@@ -179,23 +172,23 @@ def _sampling(args: argparse.Namespace, config: Any) -> None:
     from .model_options import is_robot_args, model_from_args
 
     del config
-    if is_robot_args(args):
-        raise AnalysisError(
-            "analyse sampling needs a model closed with ADRC (--model cartpole or FILE.py:FUNC); the robot's "
-            "DME-DA is not supported"
-        )
     if args.figure:
         _check_figure_format(args.figure)
     periods = None if args.periods is None else [float(t) for t in parse_sweep_range(args.periods)]
     ml = model_from_args(args)
-    sweep = sampling_sweep(
-        ml,
+    options = (
         periods,
         tuple(dict.fromkeys(args.method or METHODS)),
         args.form,
         args.delay_samples,
         DEFAULT_MAX_PHASE_LOSS_DEG if args.max_phase_loss is None else args.max_phase_loss,
     )
+    if is_robot_args(args):
+        from ..analysis.sampling_robot import robot_sampling_sweep
+
+        sweep = robot_sampling_sweep(*options, config=ml.config)
+    else:
+        sweep = sampling_sweep(ml, *options)
     payload = sweep.to_dict()
     if args.figure:
         from ..models.plots import save_figure
@@ -222,7 +215,8 @@ def _check_figure_format(path: str) -> None:
 def _sampling_text(sweep: Any, payload: dict[str, Any]) -> str:
     c = payload["continuous"]
     lines = [
-        f"{sweep.name}: continuous PM {c['phase_margin_deg']:.4g} deg at w_gc {c['gain_crossover_rad_s']:.4g} "
+        f"{sweep.name}{'' if sweep.channel is None else f' (channel {sweep.channel})'}: continuous PM "
+        f"{c['phase_margin_deg']:.4g} deg at w_gc {c['gain_crossover_rad_s']:.4g} "
         f"rad/s, w_o {c['observer_bandwidth_rad_s']:.4g} rad/s; {sweep.form} observer, delay "
         f"{sweep.delay_samples} samples",
     ]
