@@ -137,3 +137,49 @@ def test_a_renamed_modules_warning_names_the_importing_line():
     code = "import sys\nimport dmeda_ctrl.termination\n"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stderr.startswith("<string>:2: DeprecationWarning: module dmeda_ctrl.termination was renamed")
+
+
+def _imported_modules(path, package):
+    """Dotted names every ``import``/``from … import`` in *path* refers to (relative ones resolved)."""
+    import ast
+
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            yield from (alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*parts, base] if base else parts)
+            yield base
+            yield from (f"{base}.{alias.name}" for alias in node.names)
+
+
+def test_no_source_file_imports_a_renamed_modules_old_path():
+    # the redirects are for users' code; the project's own code, tests and examples use the new paths
+    import pathlib
+
+    from dmeda_ctrl._lazy import MOVED_MODULES
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    packages = {
+        "dmeda_ctrl": root / "dmeda_ctrl",
+        "dmeda_ctrl.models": root / "models",
+        "dmeda_ctrl.planners": root / "planners",
+        "dmeda_ctrl.analysis": root / "analysis",
+    }
+    files = {}
+    for name, folder in packages.items():
+        for path in folder.rglob("*.py"):
+            rel = path.relative_to(folder).with_suffix("").parts
+            files[path] = ".".join([name, *rel[:-1]]) if rel[-1] != "__init__" or len(rel) > 1 else name
+    files.update({p: "tests" for p in (root / "tests").rglob("*.py") if p.name != "test_core_lazy.py"})
+    files.update({p: "examples" for p in (root / "examples").rglob("*.py")})
+    offenders = [
+        f"{path.relative_to(root)}: {name}"
+        for path, package in files.items()
+        for name in _imported_modules(path, package)
+        if any(name == old or name.startswith(old + ".") for old in MOVED_MODULES)
+    ]
+    assert not offenders, offenders
