@@ -97,9 +97,135 @@ def test_default_experiment_gives_start_and_duration(tmp_path):
         read_ssd(_write_ssd(tmp_path, "", '<ssd:DefaultExperiment stopTime="soon"/>'))
 
 
-def test_bindings_of_the_system_itself_are_refused(tmp_path):
-    own = f"\n    <ssd:ParameterBindings>{_inline({'plant.y': 1.0})}</ssd:ParameterBindings>"
+def test_bindings_of_the_system_itself_name_element_variables_and_override_the_component(tmp_path):
+    """A binding on the system names 'element.variable'; it overrides the component's own binding."""
+    own = f"\n    <ssd:ParameterBindings>{_inline({'plant.y': 1.0, 'plant.mass': 30.0})}</ssd:ParameterBindings>"
+    spec = read_ssd(_write_ssd(tmp_path, _inline({"y": -2.0, "v": 0.5}), system_extra=own))
+    assert spec.bindings == {"plant.y": 1.0, "plant.v": 0.5, "plant.mass": 30.0}
+    bad = own.replace("plant.mass", "plnat.mass")
+    with pytest.raises(FMUInputError, match="binding 'plnat.mass' of system 'root': no connector or element"):
+        read_ssd(_write_ssd(tmp_path, "", system_extra=bad))
+
+
+#: The robot as a nested system: the plant inside the sub-system "robot" (inside "body", two
+#: levels), its states and torques through the connectors of both systems, the controller at
+#: the top. The mass reaches the plant through the parameter connector "m" of "robot".
+_STATES = ("x", "y", "theta", "v", "omega")
+_TORQUES = ("tau_r", "tau_l")
+
+
+def _connector(name: str, kind: str, unit: str | None = None) -> str:
+    real = f'<ssc:Real unit="{unit}"/>' if unit else "<ssc:Real/>"
+    return f'<ssd:Connector name="{name}" kind="{kind}">{real}</ssd:Connector>'
+
+
+def _connection(a: str, ca: str, b: str, cb: str) -> str:
+    start = f'startElement="{a}" ' if a else ""
+    end = f'endElement="{b}" ' if b else ""
+    return f'<ssd:Connection {start}startConnector="{ca}" {end}endConnector="{cb}"/>'
+
+
+def nested_robot_ssd(folder: Path, units: dict[str, str] | None = None, extra_root: str = "") -> Path:
+    """The nested robot system (plant.fmu, ctrl.fmu in *folder*); *units*: connector -> unit of 'robot'."""
+    units = units or {}
+    ports = _STATES + _TORQUES
+    kinds = {n: "output" if n in _STATES else "input" for n in ports}
+    sys_connectors = "".join(_connector(n, kinds[n], units.get(n)) for n in ports)
+    inner = "".join(
+        _connection("plant", n, "", n) if n in _STATES else _connection("", n, "plant", n) for n in ports
+    )
+    middle = "".join(
+        _connection("body", n, "", n) if n in _STATES else _connection("", n, "body", n) for n in ports
+    )
+    outer = "".join(_connection("robot", n, "ctrl", n) for n in _STATES)
+    outer += "".join(_connection("ctrl", n, "robot", n) for n in _TORQUES)
+    start = _inline({"body.plant.y": -2.0, "body.plant.v": 0.5})
+    text = f"""<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription {_NS} version="1.0" name="nested">
+  <ssd:System name="top">
+    <ssd:ParameterBindings>{_inline({"robot.body.plant.omega": 0.25})}</ssd:ParameterBindings>
+    <ssd:Elements>
+      <ssd:Component name="ctrl" type="application/x-fmu-sharedlibrary" source="ctrl.fmu"/>
+      <ssd:System name="robot">
+        <ssd:Connectors>{sys_connectors}{_connector("m", "parameter")}</ssd:Connectors>
+        <ssd:ParameterBindings>{start}{_inline({"m": 20.0})}</ssd:ParameterBindings>
+        <ssd:Elements>
+          <ssd:System name="body">
+            <ssd:Connectors>{sys_connectors}</ssd:Connectors>
+            <ssd:Elements>
+              <ssd:Component name="plant" type="application/x-fmu-sharedlibrary" source="plant.fmu">
+                <ssd:ParameterBindings>{_inline({"y": 7.0})}</ssd:ParameterBindings>
+              </ssd:Component>
+            </ssd:Elements>
+            <ssd:Connections>{inner}</ssd:Connections>
+          </ssd:System>
+        </ssd:Elements>
+        <ssd:Connections>{middle}{_connection("", "m", "body", "m")}</ssd:Connections>
+      </ssd:System>{extra_root}
+    </ssd:Elements>
+    <ssd:Connections>{outer}</ssd:Connections>
+  </ssd:System>
+  <ssd:DefaultExperiment startTime="0" stopTime="0.2"/>
+</ssd:SystemStructureDescription>"""
+    text = text.replace(  # "m" of robot goes on to a parameter connector of body, then to the plant's mass
+        f"<ssd:Connectors>{sys_connectors}</ssd:Connectors>",
+        f"<ssd:Connectors>{sys_connectors}{_connector('m', 'parameter')}</ssd:Connectors>",
+    ).replace(inner, inner + _connection("", "m", "plant", "mass"))
+    path = folder / "nested.ssd"
+    path.write_text(text)
+    return path
+
+
+#: The flat equivalent of :func:`nested_robot_ssd` (instance names as flattened).
+NESTED_FLAT = {
+    "connections": [("robot__body__plant." + n, "ctrl." + n) for n in _STATES]
+    + [("ctrl." + n, "robot__body__plant." + n) for n in _TORQUES],
+    "bindings": {
+        "robot__body__plant.y": -2.0,
+        "robot__body__plant.v": 0.5,
+        "robot__body__plant.mass": 20.0,
+        "robot__body__plant.omega": 0.25,
+    },
+}
+
+
+def test_nested_systems_flatten_to_component_connections_and_bindings(tmp_path):
+    """Connections through two levels of system connectors end at the components; bindings resolved,
+    the enclosing system's value over the component's (y = -2, not 7)."""
+    spec = read_ssd(nested_robot_ssd(tmp_path))
+    assert list(spec.fmus) == ["ctrl", "robot__body__plant"]
+    assert spec.qualified == {"robot__body__plant": "robot.body.plant"}
+    assert sorted(spec.connections) == sorted(NESTED_FLAT["connections"])
+    assert spec.bindings == NESTED_FLAT["bindings"]
+    assert spec.simulation == {"start_time": 0.0, "duration": 0.2}
+
+
+def test_nested_system_errors_name_the_system_and_connector(tmp_path):
+    path = nested_robot_ssd(tmp_path)
+    text = path.read_text()
+    cases = {
+        'startElement="robot" startConnector="x"': (
+            'startElement="robto" startConnector="x"',
+            r"system 'top' has no element 'robto' \(did you mean 'robot'\?\)",
+        ),
+        'startConnector="x" endElement="ctrl"': (
+            'startConnector="xx" endElement="ctrl"',
+            "system 'top.robot' has no connector 'xx'",
+        ),
+    }
+    for old, (new, message) in cases.items():
+        path.write_text(text.replace(old, new, 1))
+        with pytest.raises(FMUInputError, match=message):
+            read_ssd(path)
+    # the parameter connector unbound: it feeds the plant's mass but nothing drives it
+    path.write_text(text.replace(_inline({"m": 20.0}), ""))
     with pytest.raises(
-        FMUInputError, match="ParameterBindings of the system 'root' itself are not supported"
+        FMUInputError,
+        match="robot__body__plant.mass is connected to the connector 'm' of system 'top.robot', which",
     ):
-        read_ssd(_write_ssd(tmp_path, "", system_extra=own))
+        read_ssd(path)
+    clash = (
+        '<ssd:Component name="robot__body__plant" type="application/x-fmu-sharedlibrary" source="ctrl.fmu"/>'
+    )
+    with pytest.raises(FMUInputError, match="both flatten to the instance name 'robot__body__plant'"):
+        read_ssd(nested_robot_ssd(tmp_path, extra_root=clash))

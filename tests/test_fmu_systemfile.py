@@ -44,3 +44,73 @@ def test_a_binding_on_an_unknown_name_is_named_with_a_suggestion(tmp_path):
         pytest.raises(FMUInputError, match=r"plant has no variable 'omgea' \(did you mean 'omega'\?\)"),
     ):
         system.run(0.01, 1e-3)
+
+
+def _robot_fmus(folder):
+    (folder / "plant.fmu").write_bytes(cache.plant_fmu(2).read_bytes())
+    (folder / "ctrl.fmu").write_bytes(cache.controller_fmu("circle", 2, "cs").read_bytes())
+
+
+def _flat_toml(folder, spec):
+    lines = ['[fmus]\nrobot__body__plant = "plant.fmu"\nctrl = "ctrl.fmu"\n[parameters]']
+    lines.append('"robot__body__plant.mass" = 20.0\n[start]')
+    lines += [f'"{k}" = {v!r}' for k, v in spec["bindings"].items() if not k.endswith(".mass")]
+    lines += [f'[[connections]]\nfrom = "{a}"\nto = "{b}"' for a, b in spec["connections"]]
+    path = folder / "flat.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_a_nested_system_runs_bitwise_as_its_flat_equivalent(tmp_path):
+    """Plant two systems deep, controller on top (FMI 2 CS): every output equal to the flat TOML system."""
+    from test_fmu_ssp import NESTED_FLAT, nested_robot_ssd
+
+    from dmeda_ctrl.fmu.systemfile import load_system
+
+    _robot_fmus(tmp_path)
+    runs = {}
+    for path in (nested_robot_ssd(tmp_path), _flat_toml(tmp_path, NESTED_FLAT)):
+        system, defaults = load_system(path)
+        with system:
+            runs[path.suffix] = (defaults, system.run(defaults.get("duration", 0.2), 1e-3))
+    (defaults, nested), (_, flat) = runs[".ssd"], runs[".toml"]
+    assert defaults == {"start_time": 0.0, "duration": 0.2}
+    assert nested.outputs["robot__body__plant.y"][0] == -2.0  # the top system's binding, not the plant's 7
+    assert abs(nested.outputs["robot__body__plant.x"][-1]) > 0.05  # it moved
+    assert set(nested.outputs) == set(flat.outputs)
+    for name, col in flat.outputs.items():
+        assert np.array_equal(nested.outputs[name], col), name
+
+
+def test_connector_units_are_checked_against_the_fmus_and_along_connections(tmp_path):
+    """The SSD says 'mm' where the FMU says 'm' (convertible: the factor named), 's' (incompatible)."""
+    from test_fmu_ssp import nested_robot_ssd
+
+    from dmeda_ctrl.fmu.systemfile import load_system
+
+    _robot_fmus(tmp_path)
+    system, _ = load_system(nested_robot_ssd(tmp_path, units={"x": "m", "tau_r": "N.m"}))
+    system.close()  # the units agree: accepted
+    defs = '<ssd:Units><ssc:Unit name="mm"><ssc:BaseUnit m="1" factor="0.001"/></ssc:Unit></ssd:Units>'
+    path = nested_robot_ssd(tmp_path, units={"x": "mm"})
+    path.write_text(path.read_text().replace("<ssd:DefaultExperiment", defs + "<ssd:DefaultExperiment"))
+    with pytest.raises(
+        FMUInputError,
+        match=r"connection robot__body__plant.x -> ctrl.x: unit mismatch, robot__body__plant.x is 'm' and "
+        r"connector x of system top.robot.body is 'mm' \(1 m = 1000 mm; the master passes values unconverted",
+    ):
+        load_system(path)
+    with pytest.raises(
+        FMUInputError, match=r"connector x of system top.robot.body is 's' \(incompatible units\)"
+    ):
+        load_system(nested_robot_ssd(tmp_path, units={"x": "s"}))
+    path = nested_robot_ssd(tmp_path)  # the component's own connector against the FMU's declaration
+    ctrl = '<ssd:Connectors><ssd:Connector name="x" kind="input"><ssc:Real unit="mm"/></ssd:Connector></ssd:Connectors>'
+    path.write_text(
+        path.read_text().replace('source="ctrl.fmu"/>', f'source="ctrl.fmu">{ctrl}</ssd:Component>')
+    )
+    with pytest.raises(
+        FMUInputError,
+        match=r"ctrl.x: the SSD gives the connector unit 'mm', the FMU declares 'm' \(1 mm = 0.001 m",
+    ):
+        load_system(path)

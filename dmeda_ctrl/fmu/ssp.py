@@ -2,28 +2,35 @@
 
 Reads an SSP System Structure Description — a ``.ssd`` file, or the ``SystemStructure.ssd``
 of an ``.ssp`` archive with its FMUs under ``resources/`` — into a
-:class:`~dmeda_ctrl.fmu.systemspec.SystemSpec`: the FMU components of the top-level system
-(``ssd:Component`` with an FMU ``source``), the connections between their connectors
-(``ssd:Connection``), the values bound to the components' connectors inline
-(``ssd:ParameterBindings`` → ``ssv:ParameterSet``) or from a referenced ``.ssv`` file, with
-the names of the set translated by a parameter mapping (``ssm:ParameterMapping``, inline or
-a referenced ``.ssm`` file), and the start/stop time of ``ssd:DefaultExperiment``.
+:class:`~dmeda_ctrl.fmu.systemspec.SystemSpec`: the FMU components (``ssd:Component`` with
+an FMU ``source``) of the system and of the systems nested in it (``ssd:System`` inside
+``ssd:Elements``), the connections between their connectors (``ssd:Connection``), the
+values bound to them (``ssd:ParameterBindings``: inline ``ssv:ParameterSet``\\ s or ``.ssv``
+files, renamed by ``ssm:ParameterMapping``\\ s; :mod:`.ssp_values`), the units of the
+connectors and the ``ssd:Units`` definitions (checked against the FMUs' own units when the
+FMUs are opened, :mod:`.ssp_units`), and the start/stop time of ``ssd:DefaultExperiment``.
 
-As in the standard (and OMSimulator), a bound value is the start value of the variable it
-names: a parameter stays a parameter, and a binding on an input, output or state sets its
-start value — the robot's initial state can be written in ``ParameterBindings``. The values
-go to :attr:`SystemSpec.bindings`; which of the two they are is decided by the variable's
-causality when the FMUs are opened (:func:`dmeda_ctrl.fmu.systemfile.build_system`).
+Nested systems are flattened as the standard describes them (and OMSimulator runs them):
+a component ``plant`` of the sub-system ``robot`` is the instance ``robot__plant`` (the
+names joined by :data:`SEPARATOR`: an instance name of :class:`~dmeda_ctrl.fmu.system.System`
+is an identifier, and ``.`` separates it from the variable); its SSP name ``robot.plant``
+is kept in :attr:`SystemSpec.qualified`. A connection through the connectors of systems
+(``ctrl.u -> robot.tau`` outside, ``robot.tau -> plant.tau_r`` inside, where an empty
+``startElement``/``endElement`` is the system's own connector) becomes the connection
+between the component connectors at its ends. A connector of a system that no component
+output drives must be bound (its value then goes to the component connectors it feeds).
 
-A mapping entry ``source → target`` gives the value of parameter *source* of the set to
-connector *target* (one source may feed several targets, as in OMSimulator), optionally
-through ``ssc:LinearTransformation`` (``factor·value + offset``, Real values); parameters of
-the set that the mapping does not name keep their names, and a connector that would receive
-two values is refused.
+Bindings: as in the standard (and OMSimulator), a bound value is the start value of the
+variable it names — a parameter stays a parameter, a binding on an input, output or state
+sets its start value (decided by the variable's causality when the FMUs are opened,
+:func:`dmeda_ctrl.fmu.systemfile.build_system`). A binding on a system names a connector of
+that system or, dot-separated, a variable of one of its elements (``plant.mass``,
+``robot.plant.mass``); a binding on an enclosing system overrides one on the element (the
+composing system has the last word).
 
-Not read (refused with a message where it changes the meaning): nested systems,
-connections to the system's own connectors, bindings of the system itself, other mapping
-transformations, signal dictionaries, units/linear transformations on connections.
+Not read (refused with a message where it changes the meaning): transformations on
+connections, mapping transformations other than ``ssc:LinearTransformation``, signal
+dictionaries; elements other than FMU components and systems are ignored.
 
 Archives are checked like FMUs (member names, size and compression-ratio limits) before
 they are extracted into a ``dmeda_fmu_<pid>_*`` temp folder removed with the system. XML
@@ -32,171 +39,228 @@ with a document type declaration (entity expansion) is refused.
 
 from __future__ import annotations
 
+import difflib
 import math
 import os
 import shutil
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from dmeda_ctrl.errors import FMUInputError, LimitError
-from dmeda_ctrl.io import fmu_temp_prefix, read_bytes_file
+from dmeda_ctrl.io import fmu_temp_prefix
 
 from .reader import _DECODE_ERRORS, check_archive_sizes, check_members
+from .ssp_units import read_unit_definitions
+from .ssp_values import binding_values, child, children, local, parse_xml, resolve_source
 from .systemspec import SystemSpec
 
-__all__ = ["read_ssp", "read_ssd"]
+__all__ = ["read_ssp", "read_ssd", "SEPARATOR"]
 
 _FMU_TYPES = ("application/x-fmu-sharedlibrary", None, "")
+#: Joins the names of nested systems and of the component into the instance name.
+SEPARATOR = "__"
+
+#: A connection end: ``("c", instance, connector)`` of a component, ``("s", path, connector)``
+#: of a system (*path*: the names of the systems from the top one down).
+_Node = tuple[str, Any, str]
 
 
-def _local(tag: str) -> str:
-    return tag.rsplit("}", 1)[-1]
+@dataclass
+class _Tree:
+    """What the walk over the (nested) systems collects before it is resolved."""
+
+    where: str
+    base: Path
+    spec: SystemSpec
+    elements: dict[tuple[str, ...], dict[str, str | None]] = field(default_factory=dict)
+    connectors: dict[tuple[str, ...], dict[str, str | None]] = field(default_factory=dict)
+    edges: dict[_Node, list[_Node]] = field(default_factory=dict)
+    starts: list[_Node] = field(default_factory=list)
+    bound: set[_Node] = field(default_factory=set)
+    layered: list[tuple[int, str, Any]] = field(default_factory=list)
+    pending: list[tuple[tuple[str, ...], str, Any]] = field(default_factory=list)
 
 
-def _children(el: ET.Element, name: str) -> list[ET.Element]:
-    return [c for c in el if _local(c.tag) == name]
+def _label(path: tuple[str, ...]) -> str:
+    return ".".join(path)
 
 
-def _child(el: ET.Element, name: str) -> ET.Element | None:
-    found = _children(el, name)
-    return found[0] if found else None
+def _connector_units(el: ET.Element) -> dict[str, str | None]:
+    """Connector name -> the unit of its ``ssc:Real`` (None: none declared)."""
+    out: dict[str, str | None] = {}
+    holder = child(el, "Connectors")
+    for c in children(holder, "Connector") if holder is not None else []:
+        real = child(c, "Real")
+        out[c.get("name", "")] = real.get("unit") if real is not None else None
+    return out
 
 
-def _parse(path: Path) -> ET.Element:
-    data = read_bytes_file(path, "SSP file", error=FMUInputError)
-    if b"<!DOCTYPE" in data or b"<!ENTITY" in data:
-        raise FMUInputError(f"{path.name}: XML document type declarations are not accepted")
-    try:
-        return ET.fromstring(data)
-    except ET.ParseError as exc:
-        raise FMUInputError(f"{path.name}: not valid XML ({exc})") from None
+def _component(tree: _Tree, el: ET.Element, path: tuple[str, ...], name: str) -> str:
+    """Add an FMU component of the system at *path*; its instance name."""
+    where, spec = tree.where, tree.spec
+    qualified = ".".join(path[1:] + (name,))
+    if el.get("type") not in _FMU_TYPES or not el.get("source"):
+        raise FMUInputError(f"{where}: component {qualified!r} is not an FMU (type {el.get('type')!r})")
+    inst = SEPARATOR.join(path[1:] + (name,))
+    if inst in spec.fmus:
+        raise FMUInputError(
+            f"{where}: components {spec.qualified.get(inst, inst)!r} and {qualified!r} both flatten to "
+            f"the instance name {inst!r}; rename one"
+        )
+    spec.fmus[inst] = {"path": resolve_source(tree.base, el.get("source", ""), where), "interface": "auto"}
+    if qualified != inst:
+        spec.qualified[inst] = qualified
+    for connector, unit in _connector_units(el).items():
+        if unit:
+            spec.units[f"{inst}.{connector}"] = unit
+    values = binding_values(child(el, "ParameterBindings"), tree.base, f"component {qualified}", where)
+    tree.layered.extend((len(path) + 1, f"{inst}.{k}", v) for k, v in values.items())
+    return inst
 
 
-def _value(el: ET.Element, where: str) -> Any:
-    for typed in el:
-        kind, raw = _local(typed.tag), typed.get("value")
-        if raw is None:
+def _walk(tree: _Tree, system: ET.Element, path: tuple[str, ...]) -> None:
+    """Collect the components, connectors, connections and bindings of *system* and below."""
+    tree.connectors[path] = _connector_units(system)
+    elements: dict[str, str | None] = {}
+    tree.elements[path] = elements
+    holder = child(system, "Elements")
+    for el in list(holder) if holder is not None else []:
+        kind, name = local(el.tag), el.get("name", "")
+        if kind not in ("Component", "System"):
             continue
-        try:
-            if kind in ("Real", "Float64", "Float32"):
-                return float(raw)
-            if kind in ("Integer", "Enumeration") or kind.startswith(("Int", "UInt")):
-                return int(raw)
-            if kind == "Boolean":
-                return raw.strip().lower() in ("true", "1")
-            if kind == "String":
-                return raw
-        except ValueError:
-            raise FMUInputError(f"{where}: bad {kind} value {raw!r}") from None
-    raise FMUInputError(f"{where}: parameter without a supported typed value")
-
-
-def _parameter_set(root: ET.Element, where: str) -> dict[str, Any]:
-    pset = root if _local(root.tag) == "ParameterSet" else _child(root, "ParameterSet")
-    if pset is None:
-        raise FMUInputError(f"{where}: no ssv:ParameterSet")
-    params = _child(pset, "Parameters")
-    out = {}
-    for p in _children(params, "Parameter") if params is not None else []:
-        name = p.get("name")
-        if not name:
-            raise FMUInputError(f"{where}: ssv:Parameter without a name")
-        out[name] = _value(p, f"{where}: parameter {name}")
-    return out
-
-
-def _bindings(comp: ET.Element, base: Path, inst: str, where: str) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    holder = _child(comp, "ParameterBindings")
-    for binding in _children(holder, "ParameterBinding") if holder is not None else []:
-        prefix = binding.get("prefix", "")
-        source = binding.get("source")
-        if source:
-            values = _parameter_set(_parse(_resolve(base, source, where)), f"{where}: {source}")
+        if not name or name in elements:
+            problem = "has no name" if not name else f"named {name!r} twice"
+            raise FMUInputError(f"{tree.where}: an element of system {_label(path)!r} {problem}")
+        if kind == "System":
+            elements[name] = None
+            _walk(tree, el, path + (name,))
         else:
-            inline = _child(binding, "ParameterValues")
-            if inline is None:
+            elements[name] = _component(tree, el, path, name)
+    values = binding_values(
+        child(system, "ParameterBindings"), tree.base, f"system {_label(path)}", tree.where
+    )
+    tree.pending.extend((path, k, v) for k, v in values.items())
+    _connections(tree, system, path)
+
+
+def _endpoint(
+    tree: _Tree, path: tuple[str, ...], element: str | None, connector: str | None, what: str
+) -> _Node:
+    if not connector:
+        raise FMUInputError(f"{tree.where}: {what}: a connection end without a connector")
+    if not element:  # the system's own connector
+        if connector not in tree.connectors[path]:
+            raise FMUInputError(
+                f"{tree.where}: {what}: system {_label(path)!r} has no connector {connector!r}"
+            )
+        return ("s", path, connector)
+    elements = tree.elements[path]
+    if element not in elements:
+        close = difflib.get_close_matches(element, list(elements), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise FMUInputError(f"{tree.where}: {what}: system {_label(path)!r} has no element {element!r}{hint}")
+    inst = elements[element]
+    if inst is not None:
+        return ("c", inst, connector)
+    sub = path + (element,)
+    if connector not in tree.connectors[sub]:
+        raise FMUInputError(f"{tree.where}: {what}: system {_label(sub)!r} has no connector {connector!r}")
+    return ("s", sub, connector)
+
+
+def _connections(tree: _Tree, system: ET.Element, path: tuple[str, ...]) -> None:
+    holder = child(system, "Connections")
+    for c in children(holder, "Connection") if holder is not None else []:
+        a = (c.get("startElement") or "", c.get("startConnector") or "")
+        b = (c.get("endElement") or "", c.get("endConnector") or "")
+        what = f"connection {'.'.join(filter(None, a))} -> {'.'.join(filter(None, b))} in system {_label(path)!r}"
+        if child(c, "LinearTransformation") is not None or child(c, "MapTransformation") is not None:
+            raise FMUInputError(f"{tree.where}: {what}: transformations are not supported")
+        start = _endpoint(tree, path, *a, what)
+        end = _endpoint(tree, path, *b, what)
+        if start not in tree.edges:
+            tree.starts.append(start)
+        tree.edges.setdefault(start, []).append(end)
+
+
+def _reach(tree: _Tree, node: _Node, seen: set[_Node] | None = None) -> list[tuple[_Node, tuple[_Node, ...]]]:
+    """The component connectors *node* feeds, each with the system connectors on the way."""
+    seen = seen if seen is not None else {node}
+    out: list[tuple[_Node, tuple[_Node, ...]]] = []
+    for nxt in tree.edges.get(node, []):
+        if nxt[0] == "c":
+            out.append((nxt, ()))
+        elif nxt not in seen:
+            seen.add(nxt)
+            out.extend((end, (nxt, *via)) for end, via in _reach(tree, nxt, seen))
+    return out
+
+
+def _name(node: _Node) -> str:
+    return f"{node[1]}.{node[2]}" if node[0] == "c" else f"{_label(node[1])}.{node[2]}"
+
+
+def _resolve_connections(tree: _Tree) -> None:
+    """Connections between component connectors; a system connector feeding components must be driven or bound."""
+    spec, fed = tree.spec, set()
+    for start in tree.starts:
+        if start[0] != "c":
+            continue
+        for end, via in _reach(tree, start):
+            pair = (_name(start), _name(end))
+            fed.update(via)
+            if pair in spec.connection_units:
                 continue
-            values = _parameter_set(inline, f"{where}: component {inst}")
-        mapping = _child(binding, "ParameterMapping")
-        if mapping is not None:
-            what = f"{where}: component {inst}"
-            values = _apply_mapping(values, _mapping(mapping, base, what), what)
-        for name, value in values.items():
-            name = name[len(prefix) :] if prefix and name.startswith(prefix) else name
-            out[f"{inst}.{name}"] = value
-    return out
-
-
-#: A mapping entry: (target name, factor, offset) (factor None: no transformation).
-_Entry = tuple[str, float | None, float]
-
-
-def _mapping(el: ET.Element, base: Path, where: str) -> dict[str, list[_Entry]]:
-    """The entries of an ``ssd:ParameterMapping`` (inline ``ssm:ParameterMapping`` or ``.ssm``)."""
-    source = el.get("source")
-    if source:
-        root = _parse(_resolve(base, source, where))
-        where = f"{where}: {source}"
-        pmap = root if _local(root.tag) == "ParameterMapping" else None
-    else:
-        pmap = _child(el, "ParameterMapping")
-    if pmap is None:
-        raise FMUInputError(f"{where}: parameter mapping without an ssm:ParameterMapping")
-    out: dict[str, list[_Entry]] = {}
-    for entry in _children(pmap, "MappingEntry"):
-        src, dst = entry.get("source"), entry.get("target")
-        if not src or not dst:
-            raise FMUInputError(f"{where}: ssm:MappingEntry needs 'source' and 'target'")
-        factor, offset = None, 0.0
-        for t in entry:
-            kind = _local(t.tag)
-            if kind == "Annotations":
-                continue
-            if kind != "LinearTransformation":
-                raise FMUInputError(f"{where}: mapping of {src}: {kind} is not supported")
-            try:
-                factor, offset = float(t.get("factor", "1")), float(t.get("offset", "0"))
-            except ValueError:
-                factor = offset = math.nan
-            if not (math.isfinite(factor) and math.isfinite(offset)):
+            spec.connections.append(pair)
+            spec.connection_units[pair] = [
+                (f"connector {n[2]} of system {_label(n[1])}", u)
+                for n in via
+                if (u := tree.connectors[n[1]].get(n[2]))
+            ]
+    driven = {end for ends in tree.edges.values() for end in ends}
+    for start in tree.starts:  # the first system connector of a chain nothing drives nor binds
+        if start[0] == "s" and start not in fed | tree.bound | driven:
+            ends = _reach(tree, start)
+            if ends:
                 raise FMUInputError(
-                    f"{where}: mapping of {src}: factor and offset must be finite numbers, "
-                    f"got {t.get('factor')!r} and {t.get('offset')!r}"
+                    f"{tree.where}: {_name(ends[0][0])} is connected to the connector {start[2]!r} of system "
+                    f"{_label(start[1])!r}, which no component output drives; connect or bind that connector"
                 )
-        out.setdefault(src, []).append((dst, factor, offset))  # one source may feed several targets
-    return out
 
 
-def _apply_mapping(values: dict[str, Any], mapping: dict[str, list[_Entry]], where: str) -> dict[str, Any]:
-    """Rename (and transform) the values of a set; names the mapping does not list stay."""
-    out: dict[str, Any] = {}
-    origin: dict[str, str] = {}
-    for name, value in values.items():
-        for target, factor, offset in mapping.get(name, [(name, None, 0.0)]):
-            mapped = value
-            if factor is not None:
-                if not isinstance(value, float):
-                    raise FMUInputError(
-                        f"{where}: mapping of {name}: a linear transformation applies to Real values, "
-                        f"got {value!r}"
-                    )
-                mapped = factor * value + offset
-            if target in out:
-                raise FMUInputError(
-                    f"{where}: parameter mapping: {target} receives two values (from {origin[target]} "
-                    f"and {name})"
-                )
-            out[target], origin[target] = mapped, name
-    return out
+def _bound(tree: _Tree, path: tuple[str, ...], name: str) -> list[str]:
+    """The ``instance.variable`` names a binding *name* of the system at *path* sets."""
+    if name in tree.connectors[path]:
+        node = ("s", path, name)
+        reached = _reach(tree, node)
+        tree.bound.add(node)
+        tree.bound.update(n for _, via in reached for n in via)  # the connectors it passes are fed
+        targets = [_name(end) for end, _ in reached]
+        if not targets:
+            raise FMUInputError(
+                f"{tree.where}: binding {name!r} of system {_label(path)!r}: the connector feeds no component"
+            )
+        return targets
+    first, dot, rest = name.partition(".")
+    elements = tree.elements[path]
+    if dot and first in elements:
+        inst = elements[first]
+        return [f"{inst}.{rest}"] if inst is not None else _bound(tree, path + (first,), rest)
+    choices = list(tree.connectors[path]) + [f"{e}." for e in elements]
+    close = difflib.get_close_matches(name, choices, n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    raise FMUInputError(
+        f"{tree.where}: binding {name!r} of system {_label(path)!r}: no connector or element of that name{hint}"
+    )
 
 
 def _experiment(root: ET.Element, where: str) -> dict[str, float]:
     """``ssd:DefaultExperiment`` as ``start_time``/``duration`` defaults."""
-    exp = _child(root, "DefaultExperiment")
+    exp = child(root, "DefaultExperiment")
     if exp is None:
         return {}
     times = {}
@@ -222,18 +286,8 @@ def _experiment(root: ET.Element, where: str) -> dict[str, float]:
     return out
 
 
-def _resolve(base: Path, source: str, where: str) -> Path:
-    if "://" in source and not source.startswith("file:"):
-        raise FMUInputError(f"{where}: only relative sources are supported, got {source!r}")
-    source = source.removeprefix("file:")
-    path = (base / source).resolve()
-    if base.resolve() not in path.parents and path != base.resolve():
-        raise FMUInputError(f"{where}: source {source!r} leaves the SSP folder")
-    return path
-
-
 def read_ssd(path: str | os.PathLike[str], base: Path | None = None) -> SystemSpec:
-    """Read the components, connections, bound values and default experiment of a ``.ssd`` file.
+    """Read the components, connections, bound values, units and default experiment of a ``.ssd``.
 
     Parameters
     ----------
@@ -245,47 +299,25 @@ def read_ssd(path: str | os.PathLike[str], base: Path | None = None) -> SystemSp
     Returns
     -------
     SystemSpec
+        Nested systems flattened (see the module docstring).
     """
     path = Path(path)
     where = path.name
-    root = _parse(path)
-    if _local(root.tag) != "SystemStructureDescription":
-        raise FMUInputError(f"{where}: not an SSP System Structure Description (root {_local(root.tag)})")
-    system = _child(root, "System")
+    root = parse_xml(path)
+    if local(root.tag) != "SystemStructureDescription":
+        raise FMUInputError(f"{where}: not an SSP System Structure Description (root {local(root.tag)})")
+    system = child(root, "System")
     if system is None:
         raise FMUInputError(f"{where}: no ssd:System")
-    base = base or path.resolve().parent
     spec = SystemSpec(source=path, simulation=_experiment(root, where))
-    own = _child(system, "ParameterBindings")
-    if own is not None and len(own):
-        raise FMUInputError(
-            f"{where}: ParameterBindings of the system {system.get('name', '')!r} itself are not "
-            "supported; bind the values on the components"
-        )
-    elements = _child(system, "Elements")
-    for comp in list(elements) if elements is not None else []:
-        kind, inst = _local(comp.tag), comp.get("name", "")
-        if kind == "System":
-            raise FMUInputError(f"{where}: nested system {inst!r} is not supported")
-        if kind != "Component":
-            continue
-        if comp.get("type") not in _FMU_TYPES or not comp.get("source"):
-            raise FMUInputError(f"{where}: component {inst!r} is not an FMU (type {comp.get('type')!r})")
-        spec.fmus[inst] = {"path": _resolve(base, comp.get("source", ""), where), "interface": "auto"}
-        spec.bindings.update(_bindings(comp, base, inst, where))
-    connections = _child(system, "Connections")
-    for c in _children(connections, "Connection") if connections is not None else []:
-        a, b = c.get("startElement"), c.get("endElement")
-        if not a or not b:
-            raise FMUInputError(
-                f"{where}: connection {c.get('startConnector')} -> {c.get('endConnector')} uses a connector "
-                "of the system itself; only connections between components are supported"
-            )
-        if _child(c, "LinearTransformation") is not None or _child(c, "MapTransformation") is not None:
-            raise FMUInputError(
-                f"{where}: connection {a}.{c.get('startConnector')}: transformations are not supported"
-            )
-        spec.connections.append((f"{a}.{c.get('startConnector')}", f"{b}.{c.get('endConnector')}"))
+    spec.unit_definitions = read_unit_definitions(child(root, "Units"), where)
+    tree = _Tree(where, base or path.resolve().parent, spec)
+    _walk(tree, system, (system.get("name") or "root",))
+    for path_, name, value in tree.pending:
+        tree.layered.extend((len(path_), key, value) for key in _bound(tree, path_, name))
+    _resolve_connections(tree)
+    for _, key, value in sorted(tree.layered, key=lambda t: -t[0]):  # inner first: the outer overrides
+        spec.bindings[key] = value
     return spec
 
 

@@ -28,7 +28,11 @@
 An SSP System Structure Description (``.ssd``, or an ``.ssp`` archive) is read by
 :mod:`.ssp` into the same description: its ``ParameterBindings`` become parameter values
 on parameters and start values on inputs, outputs and states (as the TOML ``[start]``
-table), its ``ssd:DefaultExperiment`` the defaults of ``start_time`` and ``duration``.
+table), its ``ssd:DefaultExperiment`` the defaults of ``start_time`` and ``duration``;
+nested systems are flattened (instance ``robot__plant`` for the component ``plant`` of the
+sub-system ``robot``). The units of every connection are checked when the FMUs are open
+(:func:`~dmeda_ctrl.fmu.ssp_units.check_units`: the SSD's connector units against the FMUs',
+and the two ends of a connection alike).
 Every key is checked (unknown keys with "did you mean"), paths are resolved relative to
 the file, and problems are one-line
 :class:`~dmeda_ctrl.errors.FMUInputError`\\ s naming the file.
@@ -50,6 +54,7 @@ from dmeda_ctrl.options import check_unknown
 from .blocks import Block, FMUBlock
 from .master import controller_block
 from .ssp import read_ssp
+from .ssp_units import check_units
 from .system import System, SystemOptions
 from .systemspec import SystemSpec
 
@@ -241,6 +246,7 @@ def build_system(spec: SystemSpec, config: Any = None, **overrides: Any) -> Syst
             blocks.append(FMUBlock(inst, desc["path"], interface=desc["interface"]))
         for inst, desc in spec.blocks.items():
             blocks.append(_native_block(inst, desc, config, where))
+        check_units({b.name: b for b in blocks}, spec)
         parameters, start = _split_bindings(blocks, spec)
         system = System(blocks, spec.connections, parameters, start, options)
     except BaseException:

@@ -34,6 +34,15 @@ class SystemSpec:
     bindings : dict
         SSP ``ParameterBindings``: ``"instance.name" -> value``, a parameter value or a
         start value depending on the variable's causality (decided when the FMUs are open).
+    qualified : dict
+        SSP: instance -> its name in the system hierarchy (``robot__plant`` ->
+        ``robot.plant``) for the components of nested systems.
+    units : dict
+        SSP: ``"instance.connector" -> unit`` declared by the component's connectors.
+    unit_definitions : dict
+        SSP ``ssd:Units``: unit name -> :class:`~dmeda_ctrl.fmu.units.BaseUnit`.
+    connection_units : dict
+        SSP: connection -> ``[(what, unit), ...]`` of the system connectors it passes.
     cleanup : list of callables
         Run when the system is closed (temporary extraction of an ``.ssp``).
     """
@@ -46,4 +55,8 @@ class SystemSpec:
     start: dict[str, Any] = field(default_factory=dict)
     simulation: dict[str, Any] = field(default_factory=dict)
     bindings: dict[str, Any] = field(default_factory=dict)
+    qualified: dict[str, str] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
+    unit_definitions: dict[str, Any] = field(default_factory=dict)
+    connection_units: dict[tuple[str, str], list[tuple[str, str]]] = field(default_factory=dict)
     cleanup: list[Callable[[], None]] = field(default_factory=list)
