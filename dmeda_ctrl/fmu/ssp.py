@@ -54,6 +54,7 @@ from dmeda_ctrl.errors import FMUInputError, LimitError
 from dmeda_ctrl.io import fmu_temp_prefix
 
 from .reader import _DECODE_ERRORS, check_archive_sizes, check_members
+from .ssp_export import MASTER_ANNOTATION
 from .ssp_units import read_unit_definitions
 from .ssp_values import binding_values, child, children, local, parse_xml, resolve_source
 from .systemspec import SystemSpec
@@ -283,7 +284,55 @@ def _experiment(root: ET.Element, where: str) -> dict[str, float]:
                 f"startTime ({start:g})"
             )
         out["duration"] = times["stopTime"] - start
+    out.update(_annotations(exp, where))
     return out
+
+
+_TEXT_OPTIONS = ("order", "coupling", "solver")
+_LIST_OPTIONS = ("sequence", "record")
+_NUMBER_OPTIONS = ("me_step", "tolerance", "event_tolerance", "fmu_tolerance", "timeout")
+
+
+def _annotations(exp: ET.Element, where: str) -> dict[str, Any]:
+    """The step of the OSP fixed-step annotation and the master options of dmeda_ctrl's."""
+    out: dict[str, Any] = {}
+    holder = child(exp, "Annotations")
+    for ann in children(holder, "Annotation") if holder is not None else []:
+        kind = ann.get("type")
+        if kind == "com.opensimulationplatform":
+            algorithm = child(ann, "Algorithm")
+            fixed = child(algorithm, "FixedStepAlgorithm") if algorithm is not None else None
+            if fixed is not None and fixed.get("baseStepSize") is not None:
+                out["step"] = _number(
+                    fixed.get("baseStepSize", ""), "osp:FixedStepAlgorithm baseStepSize", where
+                )
+        elif kind == MASTER_ANNOTATION:
+            master = child(ann, "Master")
+            for key, raw in (master.attrib if master is not None else {}).items():
+                if key in _TEXT_OPTIONS:
+                    out[key] = raw
+                elif key in _LIST_OPTIONS:
+                    out[key] = tuple(raw.split())
+                elif key in _NUMBER_OPTIONS:
+                    out[key] = _number(raw, f"master option {key}", where)
+                else:
+                    known = _TEXT_OPTIONS + _LIST_OPTIONS + _NUMBER_OPTIONS
+                    close = difflib.get_close_matches(key, known, n=1)
+                    hint = f" (did you mean {close[0]!r}?)" if close else ""
+                    raise FMUInputError(
+                        f"{where}: {MASTER_ANNOTATION} annotation: unknown option {key!r}{hint}"
+                    )
+    return out
+
+
+def _number(raw: str, what: str, where: str) -> float:
+    try:
+        value = float(raw)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value <= 0:
+        raise FMUInputError(f"{where}: {what} must be a positive number, got {raw!r}")
+    return value
 
 
 def read_ssd(path: str | os.PathLike[str], base: Path | None = None) -> SystemSpec:

@@ -283,6 +283,33 @@ class System:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def to_ssp(
+        self,
+        path: Any,
+        duration: float | None = None,
+        step: float | None = None,
+        start_time: float = 0.0,
+    ) -> Any:
+        """Write the system (FMU blocks only) as an ``.ssp`` archive; see :func:`~dmeda_ctrl.fmu.ssp_export.write_ssp`.
+
+        Parameters
+        ----------
+        path : path
+            The archive.
+        duration, step : float, optional
+            Default experiment: simulated time and communication step [s].
+        start_time : float
+            Start time [s].
+
+        Returns
+        -------
+        Path
+            *path*.
+        """
+        from .ssp_export import write_ssp
+
+        return write_ssp(self, path, duration, step, start_time)
+
     def close(self) -> None:
         """Free every FMU instance and extraction folder (idempotent)."""
         for b in self.blocks.values():

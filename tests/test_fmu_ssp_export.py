@@ -1,0 +1,210 @@
+"""SSP export (dmeda_ctrl.fmu.ssp_export): the archive re-imported and run by libcosim."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+import zipfile
+
+import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
+import numpy as np
+import pytest
+
+from dmeda_ctrl.errors import FMUInputError, OutputPathError
+from dmeda_ctrl.fmu.ssp_values import NAMESPACES
+from dmeda_ctrl.fmu.systemfile import load_system
+
+_STATES = ("x", "y", "theta", "v", "omega")
+_STEP, _DURATION = 1e-3, 0.2
+
+
+def _robot_toml(folder, start: bool = True, order: str = "jacobi"):
+    (folder / "plant.fmu").write_bytes(cache.plant_fmu(2).read_bytes())
+    (folder / "ctrl.fmu").write_bytes(cache.controller_fmu("circle", 2, "cs").read_bytes())
+    lines = ['[fmus]\nplant = "plant.fmu"\nctrl = "ctrl.fmu"\n[parameters]\n"plant.mass" = 20.0']
+    if start:
+        lines.append('[start]\n"plant.y" = -2.0\n"plant.v" = 0.5\n"plant.omega" = 0.25')
+    lines += [f'[[connections]]\nfrom = "plant.{n}"\nto = "ctrl.{n}"' for n in _STATES]
+    lines += [f'[[connections]]\nfrom = "ctrl.{n}"\nto = "plant.{n}"' for n in ("tau_r", "tau_l")]
+    lines.append(f'[simulation]\nstep = {_STEP}\nduration = {_DURATION}\norder = "{order}"')
+    if order == "gauss-seidel":
+        lines.append('sequence = ["ctrl", "plant"]')
+    path = folder / "robot.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _run(path):
+    system, defaults = load_system(path)
+    with system:
+        return defaults, system.run(defaults["duration"], defaults["step"], defaults.get("start_time", 0.0))
+
+
+@pytest.mark.parametrize("order", ["jacobi", "gauss-seidel"])
+def test_the_exported_archive_reimports_to_the_same_trajectory_bitwise(tmp_path, order):
+    """Start values on states, a parameter, the step, duration and master options survive the archive."""
+    toml = _robot_toml(tmp_path, order=order)
+    out = tmp_path / "robot.ssp"
+    system, defaults = load_system(toml)
+    with system:
+        system.to_ssp(out, defaults["duration"], defaults["step"])
+    _, ref = _run(toml)
+    got_defaults, got = _run(out)
+    assert got_defaults["step"] == _STEP and got_defaults["duration"] == _DURATION
+    assert got_defaults.get("order", "jacobi") == order
+    assert got.outputs["plant.y"][0] == -2.0 and abs(got.outputs["plant.x"][-1]) > 0.05
+    assert set(got.outputs) == set(ref.outputs)
+    for name, col in ref.outputs.items():
+        assert np.array_equal(got.outputs[name], col), name
+
+
+def test_the_ssd_has_the_standard_structure(tmp_path):
+    """Namespaces and prefixes of SSP 1.0, required attributes, one connector per connected variable."""
+    toml = _robot_toml(tmp_path)
+    system, defaults = load_system(toml)
+    with system:
+        system.to_ssp(tmp_path / "robot.ssp", defaults["duration"], defaults["step"])
+    with zipfile.ZipFile(tmp_path / "robot.ssp") as zf:
+        assert sorted(zf.namelist()) == ["SystemStructure.ssd", "resources/ctrl.fmu", "resources/plant.fmu"]
+        text = zf.read("SystemStructure.ssd").decode()
+    root = ET.fromstring(text)
+    ssd, ssc, ssv = (f"{{{NAMESPACES[p]}}}" for p in ("ssd", "ssc", "ssv"))
+    assert (
+        root.tag == f"{ssd}SystemStructureDescription" and root.get("version") == "1.0" and root.get("name")
+    )
+    assert text.count("<ssd:") > 10  # the standard's prefixes, literally (libcosim matches them)
+    system_el = root.find(f"{ssd}System")
+    components = system_el.findall(f"{ssd}Elements/{ssd}Component")
+    assert [c.get("name") for c in components] == ["plant", "ctrl"]
+    for c in components:
+        assert c.get("type") == "application/x-fmu-sharedlibrary" and c.get("source").startswith("resources/")
+        for conn in c.findall(f"{ssd}Connectors/{ssd}Connector"):
+            assert conn.get("name") and conn.get("kind") in ("input", "output")
+            assert len(list(conn)) == 1 and list(conn)[0].tag.startswith(ssc)
+    plant = components[0]
+    units = {k.get("name"): k.find(f"{ssc}Real").get("unit") for k in plant.iter(f"{ssd}Connector")}
+    assert units["x"] == "m" and units["tau_r"] == "N.m"
+    params = {p.get("name"): float(p.find(f"{ssv}Real").get("value")) for p in plant.iter(f"{ssv}Parameter")}
+    assert params == {"mass": 20.0, "y": -2.0, "v": 0.5, "omega": 0.25}
+    connections = system_el.findall(f"{ssd}Connections/{ssd}Connection")
+    assert len(connections) == 7
+    for c in connections:
+        assert all(c.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector"))
+    exp = root.find(f"{ssd}DefaultExperiment")
+    assert float(exp.get("startTime")) == 0.0 and float(exp.get("stopTime")) == _DURATION
+
+
+def test_export_refusals(tmp_path):
+    from dmeda_ctrl.fmu.ssp_export import write_ssp
+
+    system, _ = load_system(_robot_toml(tmp_path))
+    with system:
+        with pytest.raises(OutputPathError, match="SSP archive"):
+            write_ssp(system, tmp_path / "plant.fmu")  # one of its FMUs
+        (tmp_path / "folder.ssp").mkdir()
+        with pytest.raises(OutputPathError, match="names a folder|is a folder|folder"):
+            write_ssp(system, tmp_path / "folder.ssp")
+        system.start["plant.y"] = [1.0, 2.0]
+        with pytest.raises(FMUInputError, match=r"plant.y: \[1.0, 2.0\] has no SSP 1.0 form"):
+            write_ssp(system, tmp_path / "x.ssp")
+    assert not (tmp_path / "x.ssp").exists()
+    lines = ["[blocks]", 'ctrl = { kind = "dmeda-controller", reference = "line" }']
+    (tmp_path / "native.toml").write_text("\n".join(lines) + "\n")
+    native, _ = load_system(tmp_path / "native.toml")
+    with native, pytest.raises(FMUInputError, match="ctrl is a native block, not an FMU"):
+        native.to_ssp(tmp_path / "native.ssp")
+
+
+def _libcosim_values(execution, index, names, n):
+    """Plant outputs after each of *n* steps of a libcosim execution (a last-value observer)."""
+    from libcosimpy.CosimObserver import CosimObserver
+
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer=observer)
+    vrs = [names[k] for k in _STATES]
+    rows = []
+    for _ in range(n):
+        assert execution.step(step_count=1)
+        rows.append(observer.last_real_values(slave_index=index, variable_references=vrs))
+    return np.array(rows)
+
+
+def test_libcosim_runs_the_exported_archive(tmp_path):
+    """libcosim loads the archive (CosimExecution.from_ssp_file): bitwise its own API run of the same
+    system (so it read every connection and the mass). Against the toolbox: within 10 % of each
+    signal's range over 0.2 s (measured 0.4-6 %; the start from rest, far from the circle, is fast):
+    libcosim hands outputs over after the step, so the controller's torque lags one step of 1 ms,
+    where the toolbox evaluates the direct feedthrough within the step (as OMSimulator does)."""
+    pytest.importorskip("libcosimpy", reason="libcosimpy (the test extra) is not installed")
+    from fmpy import read_model_description
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.FATAL)
+    toml = _robot_toml(tmp_path, start=False)  # libcosim applies SSP bindings to parameters and inputs only
+    system, defaults = load_system(toml)
+    with system:
+        system.to_ssp(tmp_path / "robot.ssp", defaults["duration"], defaults["step"])
+    _, ours = _run(toml)
+    n = int(round(_DURATION / _STEP))
+    names = {
+        v.name: v.valueReference for v in read_model_description(str(tmp_path / "plant.fmu")).modelVariables
+    }
+    from_ssp = CosimExecution.from_ssp_file(ssp_path=str(tmp_path / "robot.ssp"))
+    ssp_rows = _libcosim_values(from_ssp, from_ssp.slave_index_from_instance_name("plant"), names, n)
+    api = CosimExecution.from_step_size(step_size=int(round(_STEP * 1e9)))
+    slaves = {
+        k: CosimLocalSlave(fmu_path=str(tmp_path / f"{k}.fmu"), instance_name=k) for k in ("plant", "ctrl")
+    }
+    index = {k: api.add_local_slave(local_slave=s) for k, s in slaves.items()}
+    ctrl = {
+        v.name: v.valueReference for v in read_model_description(str(tmp_path / "ctrl.fmu")).modelVariables
+    }
+    for s in _STATES:
+        api.connect_real_variables(index["plant"], names[s], index["ctrl"], ctrl[s])
+    for t in ("tau_r", "tau_l"):
+        api.connect_real_variables(index["ctrl"], ctrl[t], index["plant"], names[t])
+    api.real_initial_value(index["plant"], names["mass"], 20.0)
+    api_rows = _libcosim_values(api, index["plant"], names, n)
+    assert np.array_equal(ssp_rows, api_rows)
+    assert np.max(np.abs(ssp_rows[:, 0])) > 0.01  # it moved
+    for j, s in enumerate(_STATES):
+        gap = np.max(np.abs(ssp_rows[:, j] - ours.outputs[f"plant.{s}"][1:]))
+        assert gap < 0.1 * np.ptp(ours.outputs[f"plant.{s}"]), (s, gap)
+
+
+def test_libcosim_runs_an_exported_fmu_as_the_toolbox_does(tmp_path):
+    """Van der Pol (Reference FMU, FMI 2 CS) with its parameter mu bound: no coupling, so no lag,
+    and libcosim's run of the archive (its step read from the OSP annotation) equals the toolbox's
+    bitwise."""
+    pytest.importorskip("libcosimpy", reason="libcosimpy (the test extra) is not installed")
+    from fmpy import read_model_description
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.FATAL)
+    (tmp_path / "vdp.fmu").write_bytes(cache.reference_fmu("VanDerPol", 2).read_bytes())
+    toml = tmp_path / "vdp.toml"
+    toml.write_text(
+        '[fmus]\nvdp = "vdp.fmu"\n[parameters]\n"vdp.mu" = 1.5\n[simulation]\nstep = 0.01\nduration = 1.0\n'
+    )
+    system, defaults = load_system(toml)
+    with system:
+        system.to_ssp(tmp_path / "vdp.ssp", defaults["duration"], defaults["step"])
+    _, ours = _run(toml)
+    vr = {v.name: v.valueReference for v in read_model_description(str(tmp_path / "vdp.fmu")).modelVariables}
+    execution = CosimExecution.from_ssp_file(ssp_path=str(tmp_path / "vdp.ssp"))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer=observer)
+    index = execution.slave_index_from_instance_name("vdp")
+    rows = []
+    for _ in range(100):
+        assert execution.step(step_count=1)
+        rows.append(
+            observer.last_real_values(slave_index=index, variable_references=[vr["x0"], vr["x1"], vr["mu"]])
+        )
+    rows = np.array(rows)
+    assert np.all(rows[:, 2] == 1.5)  # the binding reached libcosim
+    assert np.array_equal(rows[:, 0], ours.outputs["vdp.x0"][1:])
+    assert np.array_equal(rows[:, 1], ours.outputs["vdp.x1"][1:])
