@@ -640,3 +640,33 @@ def test_cosim_record_selects_outputs_and_is_refused_where_it_does_not_apply(cli
     assert not (tmp_path / "n.csv").exists()
     proc = cli("fmu", "cosim", str(tmp_path / "stair.fmu"), "--record", "plant.*")
     assert proc.returncode == 2 and "--record applies to --system" in proc.stderr
+
+
+def test_cosim_system_export_ssp_reimports_to_the_same_csv(cli, tmp_path):
+    """--export-ssp writes the archive of the run (step, duration); --system on it gives the same CSV."""
+    (tmp_path / "plant.fmu").write_bytes(cache.plant_fmu(2).read_bytes())
+    (tmp_path / "ctrl.fmu").write_bytes(cache.controller_fmu("circle", 2, "cs").read_bytes())
+    lines = ["[fmus]", 'plant = "plant.fmu"', 'ctrl = "ctrl.fmu"', "[start]", '"plant.y" = -2.0']
+    for n in ("x", "y", "theta", "v", "omega"):
+        lines += ["[[connections]]", f'from = "plant.{n}"', f'to = "ctrl.{n}"']
+    for n in ("tau_r", "tau_l"):
+        lines += ["[[connections]]", f'from = "ctrl.{n}"', f'to = "plant.{n}"']
+    toml = tmp_path / "sys.toml"
+    toml.write_text("\n".join(lines) + "\n")
+    ssp, first, second = tmp_path / "sys.ssp", tmp_path / "a.csv", tmp_path / "b.csv"
+    args = ("--duration", "0.05", "--step", "0.001")
+    proc = cli(
+        "fmu", "cosim", "--system", str(toml), *args, "--csv", str(first), "--export-ssp", str(ssp), "--json"
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["ssp"] == str(ssp)
+    proc = cli(
+        "fmu", "cosim", "--system", str(ssp), "--csv", str(second)
+    )  # step and duration from the archive
+    assert proc.returncode == 0, proc.stderr
+    assert first.read_text() == second.read_text()
+    proc = cli("fmu", "cosim", "--system", str(toml), *args, "--export-ssp", str(tmp_path / "plant.fmu"))
+    assert proc.returncode == 2 and "plant.fmu" in proc.stderr
+    proc = cli("fmu", "cosim", str(tmp_path / "plant.fmu"), "--export-ssp", str(tmp_path / "x.ssp"))
+    assert proc.returncode == 2 and "--export-ssp applies to --system" in proc.stderr
+    assert not (tmp_path / "x.ssp").exists()

@@ -14,7 +14,8 @@
                                 [--tolerance TOL] [--timeout S] [--set NAME=VALUE ...] [--csv F] [--json]
     dmeda fmu cosim FILE.fmu [--duration T] [--step H] [--reference ...] [--map NAME=FMUNAME ...]
                              [--solver rk4|cvode] [--tolerance TOL] [--me-step H] [--timeout S] [--json]
-    dmeda fmu cosim --system FILE.toml|.ssd|.ssp [--duration T] [--step H] [--order ...] [--csv F] [--json]
+    dmeda fmu cosim --system FILE.toml|.ssd|.ssp [--duration T] [--step H] [--order ...] [--csv F]
+                    [--export-ssp OUT.ssp] [--json]
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import argparse
 import sys
 from typing import Any
 
-from ..cli import ArgumentParser, _common_options, emit, nonnegative_float, positive_float
+from ..cli import ArgumentParser, _common_options, add_output_file, emit, nonnegative_float, positive_float
 from ..errors import FMUInputError
 from . import config_from_args
 from .model_options import (
@@ -211,6 +212,13 @@ def _cosim_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--csv", metavar="FILE", help="write the recorded outputs as CSV (.npz: NumPy arrays, by the suffix)"
+    )
+    add_output_file(
+        p,
+        "--export-ssp",
+        metavar="OUT.ssp",
+        default=None,
+        help="--system: also write the system as an SSP archive (the FMUs, values, step and duration of the run)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
@@ -462,9 +470,12 @@ def _system(args: argparse.Namespace, config: Any) -> int:
     with system:
         duration = args.duration if args.duration is not None else defaults.get("duration", 10.0)
         step = args.step if args.step is not None else defaults.get("step", 1e-3)
-        res = system.run(duration, step, start_time=float(defaults.get("start_time", 0.0)))
-    payload = {"system": args.system, **res.to_dict(), "csv": args.csv}
-    discarded = res.stopped is not None and res.stopped["kind"] == "discard"
+        start_time = float(defaults.get("start_time", 0.0))
+        res = system.run(duration, step, start_time=start_time)
+        discarded = res.stopped is not None and res.stopped["kind"] == "discard"
+        if args.export_ssp and not discarded:
+            system.to_ssp(args.export_ssp, duration, step, start_time)
+    payload = {"system": args.system, **res.to_dict(), "csv": args.csv, "ssp": args.export_ssp}
     if args.csv and not discarded:
         _write_csv(args.csv, res.columns())
     if res.stopped is not None:
@@ -533,6 +544,8 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
         raise FMUInputError("give a plant FMU or --system FILE")
     if args.record:
         raise FMUInputError("--record applies to --system (the plant mode records the robot's states)")
+    if args.export_ssp:
+        raise FMUInputError("--export-ssp applies to --system (a system of FMUs)")
     mapping = _pairs(args.map, "--map")
     duration = 10.0 if args.duration is None else args.duration
     step = 1e-3 if args.step is None else args.step
