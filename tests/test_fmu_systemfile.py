@@ -5,7 +5,7 @@ from __future__ import annotations
 import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 import numpy as np
 import pytest
-from test_fmu_ssp import _VALUES, _inline, _write_ssd
+from test_fmu_ssp import _NS, _VALUES, _inline, _write_ssd
 
 from dmeda_ctrl.errors import FMUInputError
 
@@ -94,12 +94,9 @@ def test_connector_units_are_checked_against_the_fmus_and_along_connections(tmp_
     defs = '<ssd:Units><ssc:Unit name="mm"><ssc:BaseUnit m="1" factor="0.001"/></ssc:Unit></ssd:Units>'
     path = nested_robot_ssd(tmp_path, units={"x": "mm"})
     path.write_text(path.read_text().replace("<ssd:DefaultExperiment", defs + "<ssd:DefaultExperiment"))
-    with pytest.raises(
-        FMUInputError,
-        match=r"connection robot__body__plant.x -> ctrl.x: unit mismatch, robot__body__plant.x is 'm' and "
-        r"connector x of system top.robot.body is 'mm' \(1 m = 1000 mm; the master passes values unconverted",
-    ):
-        load_system(path)
+    system, _ = load_system(path)  # m -> mm -> mm -> m: the value arrives in the unit it left in
+    with system:
+        assert list(system.blocks) == ["ctrl", "robot__body__plant"]  # no conversion block
     with pytest.raises(
         FMUInputError, match=r"connector x of system top.robot.body is 's' \(incompatible units\)"
     ):
@@ -114,3 +111,71 @@ def test_connector_units_are_checked_against_the_fmus_and_along_connections(tmp_
         match=r"ctrl.x: the SSD gives the connector unit 'mm', the FMU declares 'm' \(1 mm = 0.001 m",
     ):
         load_system(path)
+
+
+@pytest.fixture(scope="module")
+def integrator_fmu(tmp_path_factory):
+    """An FMI 2 CS integrator q' = u with u in mm (q in mm.s), exported by the toolbox."""
+    import casadi as ca
+
+    from dmeda_ctrl.fmu.export import export_model
+
+    q, u, p = ca.SX.sym("q"), ca.SX.sym("u"), ca.SX.sym("p", 0)
+    path = tmp_path_factory.mktemp("integ") / "integ.fmu"
+    units = {"u": "mm", "q": "mm.s"}
+    return export_model(
+        ca.Function("ode", [q, u, p], [u]),
+        path,
+        fmi=2,
+        interface="cs",
+        states=["q"],
+        inputs=["u"],
+        units=units,
+    ).path
+
+
+def test_an_ssp_connection_between_m_and_mm_is_converted_a_toml_one_refused(tmp_path, integrator_fmu):
+    """plant.x [m] -> integ.u [mm]: in SSP through a conversion block (x 1000), checked against the
+    recorded plant.x: q(t_n) = 1000 h sum x(t_k) to 1e-12 relative (RK4 on a held input is exact);
+    the same connection in a TOML file exits with the conversion named."""
+    from dmeda_ctrl.fmu.systemfile import load_system
+
+    (tmp_path / "plant.fmu").write_bytes(cache.plant_fmu(2).read_bytes())
+    (tmp_path / "integ.fmu").write_bytes(integrator_fmu.read_bytes())
+    toml = tmp_path / "sys.toml"
+    toml.write_text(
+        '[fmus]\nplant = "plant.fmu"\ninteg = "integ.fmu"\n[start]\n"plant.v" = 0.5\n'
+        '[[connections]]\nfrom = "plant.x"\nto = "integ.u"\n'
+    )
+    with pytest.raises(
+        FMUInputError,
+        match=r"connection plant.x -> integ.u: unit mismatch, plant.x is 'm' and integ.u is 'mm' \(1 m = 1000 mm\); "
+        "a system file passes values unconverted",
+    ):
+        load_system(toml)
+    ssd = tmp_path / "sys.ssd"
+    ssd.write_text(
+        f"""<?xml version="1.0"?>
+<ssd:SystemStructureDescription {_NS} version="1.0" name="u"><ssd:System name="root"><ssd:Elements>
+<ssd:Component name="plant" source="plant.fmu">{_inline({"v": 0.5})}</ssd:Component>
+<ssd:Component name="integ" source="integ.fmu"/></ssd:Elements><ssd:Connections>
+<ssd:Connection startElement="plant" startConnector="x" endElement="integ" endConnector="u"/>
+</ssd:Connections></ssd:System></ssd:SystemStructureDescription>""".replace(
+            f">{_inline({'v': 0.5})}<",
+            f"><ssd:ParameterBindings>{_inline({'v': 0.5})}</ssd:ParameterBindings><",
+        )
+    )
+    system, _ = load_system(ssd)
+    with system:
+        assert list(system.blocks) == ["plant", "integ", "unit_1"]
+        res = system.run(0.1, 1e-3)
+        system.to_ssp(tmp_path / "again.ssp")  # the conversion block written as the connection it converts
+    again, _ = load_system(tmp_path / "again.ssp")
+    with again:
+        assert list(again.blocks) == ["plant", "integ", "unit_1"]
+        assert np.array_equal(again.run(0.1, 1e-3).outputs["integ.q"], res.outputs["integ.q"])
+    x, q = res.outputs["plant.x"], res.outputs["integ.q"]
+    assert x[-1] > 0.04  # moving at about 0.5 m/s
+    assert np.allclose(res.outputs["unit_1.y"], 1000.0 * x, rtol=1e-15, atol=0)
+    expected = np.concatenate([[0.0], np.cumsum(1e-3 * 1000.0 * x[:-1])])
+    assert np.allclose(q, expected, rtol=1e-12, atol=1e-15)

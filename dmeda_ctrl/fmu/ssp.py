@@ -207,7 +207,8 @@ def _name(node: _Node) -> str:
 
 def _resolve_connections(tree: _Tree) -> None:
     """Connections between component connectors; a system connector feeding components must be driven or bound."""
-    spec, fed = tree.spec, set()
+    spec = tree.spec
+    fed: set[_Node] = set()
     for start in tree.starts:
         if start[0] != "c":
             continue

@@ -19,6 +19,8 @@ literally. The archive is written to a temporary file beside the target and rena
 (:func:`dmeda_ctrl.io.atomic_path`); the target is checked first
 (:func:`dmeda_ctrl.io.check_output_file`: not a folder, not one of the FMUs).
 
+The unit conversion blocks an SSP import put in a connection (:mod:`.ssp_units`) are
+written as that connection: the FMUs' units give the conversion again on re-import.
 Refused (one-line :class:`~dmeda_ctrl.errors.FMUInputError`): native and signal blocks (no
 FMU to put in the archive: export them as FMUs first), array values (SSP 1.0 has none), and
 an FMU run through the interface a re-import would not choose (SSP does not name it).
@@ -144,6 +146,8 @@ def _fmu_blocks(system: Any) -> dict[str, FMUBlock]:
     blocks: dict[str, Block] = system.blocks
     out = {}
     for name, b in blocks.items():
+        if hasattr(b, "unit_conversion"):  # put in by the SSP import: the FMUs' units say it again
+            continue
         if not isinstance(b, FMUBlock):
             raise FMUInputError(
                 f"SSP export: {name} is a {b.kind} block, not an FMU; an SSP archive holds FMUs "
@@ -171,6 +175,19 @@ def _resources(blocks: Mapping[str, FMUBlock]) -> dict[str, tuple[str, Path]]:
                 member, i = f"resources/{src.stem}_{i}.fmu", i + 1
             members[src] = member
         out[name] = (members[src], src)
+    return out
+
+
+def _connections(system: Any) -> list[tuple[str, str]]:
+    """The connections, those through a unit conversion block as the connection it converts."""
+    converted = {n: b.unit_conversion[:2] for n, b in system.blocks.items() if hasattr(b, "unit_conversion")}
+    out = []
+    for c in system.connections:
+        inst = c.target.partition(".")[0]
+        if inst in converted:
+            out.append(converted[inst])
+        elif c.source.partition(".")[0] not in converted:
+            out.append((c.source, c.target))
     return out
 
 
@@ -221,8 +238,8 @@ def ssd_text(
         lines += ["<ssd:Connectors>", *_connectors(b), "</ssd:Connectors>", *_bindings(inst, values[inst])]
         lines.append("</ssd:Component>")
     lines.append("</ssd:Elements><ssd:Connections>")
-    for c in system.connections:
-        (si, _, sv), (ti, _, tv) = c.source.partition("."), c.target.partition(".")
+    for source, target in _connections(system):
+        (si, _, sv), (ti, _, tv) = source.partition("."), target.partition(".")
         lines.append(
             f"<ssd:Connection{_attrs(startElement=si, startConnector=sv, endElement=ti, endConnector=tv)}/>"
         )

@@ -7,10 +7,12 @@ When the FMUs are open (:func:`check_units`, called by
 :func:`dmeda_ctrl.fmu.systemfile.build_system`), every connection is checked: the unit the
 SSD gives a component connector must be the unit the FMU declares for that variable, and the
 units along a connection (its two ends and the system connectors it passes through) must be
-the same unit — by name, or by definition (same base-unit exponents, factor and offset). A
-connection between different units is refused naming it, with the conversion the
-definitions give (``1 mm = 0.001 m``) or "incompatible": the master does not convert values
-on connections, and a value passed unconverted would be wrong by that factor.
+of one dimension. Where they differ by a factor or offset (``m`` and ``mm``, ``K`` and
+``degC`` as the definitions give them), an SSP system converts, as the standard has it: a
+native block ``unit_<k>`` (``y = factor·u + offset``, direct feedthrough, so the value of the
+same communication point) is put in the connection (:func:`conversion_blocks`); a TOML
+system refuses the connection naming the conversion (its values pass as they are).
+Incompatible units (``m`` and ``s``) and units defined nowhere are refused, named.
 
 Definitions are looked up in the SSD's ``ssd:Units``, then in the FMUs' ``UnitDefinitions``,
 then parsed by :func:`dmeda_ctrl.fmu.units.parse_unit` (the toolbox's own notation).
@@ -20,16 +22,26 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
+
+import casadi as ca
 
 from dmeda_ctrl.errors import FMUInputError
 
 from .blocks import Block, FMUBlock
+from .native import NativeBlock
 from .ssp_values import child, children
 from .units import BaseUnit, parse_unit
 
-__all__ = ["UnitDefinition", "read_unit_definitions", "check_units", "fmu_unit"]
+__all__ = [
+    "UnitDefinition",
+    "Conversion",
+    "read_unit_definitions",
+    "check_units",
+    "conversion_blocks",
+    "fmu_unit",
+]
 
 _BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
@@ -119,23 +131,29 @@ def _lookup(
     return parsed.exponents, parsed.factor, 0.0
 
 
-def _same(a: str, b: str, ssd: Mapping[str, UnitDefinition], blocks: Mapping[str, Block]) -> str | None:
-    """None when *a* and *b* are the same unit, else why not."""
+#: How a value in one unit becomes a value in another: ``(factor, offset)``, ``b = factor·a + offset``.
+Conversion = tuple[float, float]
+
+
+def _relation(
+    a: str, b: str, ssd: Mapping[str, UnitDefinition], blocks: Mapping[str, Block]
+) -> tuple[Conversion | None, str | None]:
+    """``(None, None)``: the same unit; ``(conversion, text)``: convertible; ``(None, why)``: not."""
     if a == b:
-        return None
+        return None, None
     da, db = _lookup(a, ssd, blocks), _lookup(b, ssd, blocks)
     if da is None or db is None:
-        return f"unit {a if da is None else b!r} is defined nowhere (ssd:Units, the FMUs' UnitDefinitions)"
+        missing = a if da is None else b
+        return None, f"unit {missing!r} is defined nowhere (ssd:Units, the FMUs' UnitDefinitions)"
     if da[0] != db[0]:
-        return "incompatible units"
+        return None, "incompatible units"
     if math.isclose(da[1], db[1], rel_tol=1e-12) and math.isclose(da[2], db[2], rel_tol=1e-12, abs_tol=1e-12):
-        return None
-    scale = da[1] / db[1]
-    shift = (da[2] - db[2]) / db[1]
-    conversion = f"1 {a} = {scale:.6g} {b}" + (
-        f" {'+' if shift >= 0 else '-'} {abs(shift):.6g}" if shift else ""
+        return None, None
+    factor, offset = da[1] / db[1], (da[2] - db[2]) / db[1]
+    text = f"1 {a} = {factor:.6g} {b}" + (
+        f" {'+' if offset >= 0 else '-'} {abs(offset):.6g}" if offset else ""
     )
-    return f"{conversion}; the master passes values unconverted: make the units equal"
+    return (factor, offset), text
 
 
 def _end_unit(blocks: Mapping[str, Block], spec: Any, end: str) -> tuple[str, str | None]:
@@ -145,16 +163,18 @@ def _end_unit(blocks: Mapping[str, Block], spec: Any, end: str) -> tuple[str, st
     own = fmu_unit(block, var) if block is not None else None
     declared = spec.units.get(end)
     if declared and own:
-        why = _same(declared, own, spec.unit_definitions, blocks)
+        conversion, why = _relation(declared, own, spec.unit_definitions, blocks)
         if why is not None:
             raise FMUInputError(
                 f"{spec.source.name}: {end}: the SSD gives the connector unit {declared!r}, the FMU "
-                f"declares {own!r} ({why})"
+                f"declares {own!r} ({why}); a connector has the unit of its variable"
             )
     return end, declared or own
 
 
-def check_units(blocks: Mapping[str, Block], spec: Any) -> None:
+def check_units(
+    blocks: Mapping[str, Block], spec: Any, convert: bool = False
+) -> dict[tuple[str, str], Conversion]:
     """Check the SSD's connector units against the FMUs' and along every connection.
 
     Parameters
@@ -164,20 +184,87 @@ def check_units(blocks: Mapping[str, Block], spec: Any) -> None:
     spec : SystemSpec
         With ``units``, ``unit_definitions`` and ``connection_units`` (empty for TOML files:
         then the FMUs' own units are compared along each connection).
+    convert : bool
+        Return the conversions of connections between convertible units (an SSP system:
+        the standard converts); False: refuse them (a TOML system passes values as they are).
+
+    Returns
+    -------
+    dict
+        Connection -> ``(factor, offset)`` from the unit of its first end (or connector) that
+        declares one to that of its last (empty when every connection is in one unit).
 
     Raises
     ------
     FMUInputError
         The first connection or connector whose units differ, named.
     """
-    where = spec.source.name
+    where, out = spec.source.name, {}
     for src, dst in spec.connections:
         ends = [_end_unit(blocks, spec, end) for end in (src, dst)]
         chain = ends[:1] + list(spec.connection_units.get((src, dst), [])) + ends[1:]
-        chain = [(what, unit) for what, unit in chain if unit]
-        for (wa, a), (wb, b) in zip(chain, chain[1:]):
-            why = _same(a, b, spec.unit_definitions, blocks)
-            if why is not None:
+        known = [(what, unit) for what, unit in chain if unit]
+        for (wa, a), (wb, b) in zip(known, known[1:]):
+            conversion, why = _relation(a, b, spec.unit_definitions, blocks)
+            if why is not None and conversion is None:
                 raise FMUInputError(
                     f"{where}: connection {src} -> {dst}: unit mismatch, {wa} is {a!r} and {wb} is {b!r} ({why})"
                 )
+        if len(known) < 2:
+            continue
+        (wa, a), (wb, b) = known[0], known[-1]
+        conversion, why = _relation(a, b, spec.unit_definitions, blocks)
+        if conversion is None:
+            continue
+        if not convert:
+            raise FMUInputError(
+                f"{where}: connection {src} -> {dst}: unit mismatch, {wa} is {a!r} and {wb} is {b!r} ({why}); "
+                "a system file passes values unconverted: make the units equal (an SSP system converts)"
+            )
+        out[(src, dst)] = conversion
+    return out
+
+
+def _free_name(taken: set[str]) -> str:
+    k = 1
+    while f"unit_{k}" in taken:
+        k += 1
+    taken.add(f"unit_{k}")
+    return f"unit_{k}"
+
+
+def conversion_blocks(
+    conversions: Mapping[tuple[str, str], Conversion], connections: Sequence[tuple[str, str]], taken: set[str]
+) -> tuple[list[NativeBlock], list[tuple[str, str]]]:
+    """A native block ``y = factor·u + offset`` in each converted connection.
+
+    Parameters
+    ----------
+    conversions : mapping
+        From :func:`check_units`.
+    connections : sequence of (str, str)
+        The system's connections.
+    taken : set of str
+        Instance names in use (the blocks are named ``unit_1``, ``unit_2``, ... beside them).
+
+    Returns
+    -------
+    tuple
+        ``(blocks, connections)``: the conversion blocks (direct feedthrough: the value of
+        the same communication point, converted) and the connections through them.
+    """
+    blocks, out = [], []
+    for src, dst in connections:
+        if (src, dst) not in conversions:
+            out.append((src, dst))
+            continue
+        factor, offset = conversions[(src, dst)]
+        name = _free_name(taken)
+        x, u, t, p = ca.SX(0, 1), ca.SX.sym("u"), ca.SX.sym("t"), ca.SX(0, 1)
+        y = factor * u + offset if offset else factor * u
+        function = ca.Function(name, [x, u, t, p], [y, x])
+        block = NativeBlock(name, function, inputs=["u"], outputs=["y"])
+        block.unit_conversion = (src, dst, factor, offset)  # type: ignore[attr-defined]
+        blocks.append(block)
+        out += [(src, f"{name}.u"), (f"{name}.y", dst)]
+    return blocks, out

@@ -32,7 +32,8 @@ table), its ``ssd:DefaultExperiment`` the defaults of ``start_time`` and ``durat
 nested systems are flattened (instance ``robot__plant`` for the component ``plant`` of the
 sub-system ``robot``). The units of every connection are checked when the FMUs are open
 (:func:`~dmeda_ctrl.fmu.ssp_units.check_units`: the SSD's connector units against the FMUs',
-and the two ends of a connection alike).
+the two ends of a connection alike or, in an SSP system, convertible: a conversion block
+``unit_<k>`` then sits in the connection).
 Every key is checked (unknown keys with "did you mean"), paths are resolved relative to
 the file, and problems are one-line
 :class:`~dmeda_ctrl.errors.FMUInputError`\\ s naming the file.
@@ -54,7 +55,7 @@ from dmeda_ctrl.options import check_unknown
 from .blocks import Block, FMUBlock
 from .master import controller_block
 from .ssp import read_ssp
-from .ssp_units import check_units
+from .ssp_units import check_units, conversion_blocks
 from .system import System, SystemOptions
 from .systemspec import SystemSpec
 
@@ -246,9 +247,12 @@ def build_system(spec: SystemSpec, config: Any = None, **overrides: Any) -> Syst
             blocks.append(FMUBlock(inst, desc["path"], interface=desc["interface"]))
         for inst, desc in spec.blocks.items():
             blocks.append(_native_block(inst, desc, config, where))
-        check_units({b.name: b for b in blocks}, spec)
         parameters, start = _split_bindings(blocks, spec)
-        system = System(blocks, spec.connections, parameters, start, options)
+        by_name = {b.name: b for b in blocks}
+        conversions = check_units(by_name, spec, convert=spec.source.suffix.lower() in (".ssd", ".ssp"))
+        converters, connections = conversion_blocks(conversions, spec.connections, set(by_name))
+        blocks += converters
+        system = System(blocks, connections, parameters, start, options)
     except BaseException:
         for b in blocks:
             b.close()
