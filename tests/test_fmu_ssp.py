@@ -192,7 +192,11 @@ NESTED_FLAT = {
 def test_nested_systems_flatten_to_component_connections_and_bindings(tmp_path):
     """Connections through two levels of system connectors end at the components; bindings resolved,
     the enclosing system's value over the component's (y = -2, not 7)."""
-    spec = read_ssd(nested_robot_ssd(tmp_path))
+    from test_fmu_ssp_export import validate_ssd
+
+    path = nested_robot_ssd(tmp_path)
+    validate_ssd(path.read_text())  # the test's nested system is valid SSP 1.0
+    spec = read_ssd(path)
     assert list(spec.fmus) == ["ctrl", "robot__body__plant"]
     assert spec.qualified == {"robot__body__plant": "robot.body.plant"}
     assert sorted(spec.connections) == sorted(NESTED_FLAT["connections"])

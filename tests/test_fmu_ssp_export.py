@@ -47,6 +47,10 @@ def test_the_exported_archive_reimports_to_the_same_trajectory_bitwise(tmp_path,
     system, defaults = load_system(toml)
     with system:
         system.to_ssp(out, defaults["duration"], defaults["step"])
+    with zipfile.ZipFile(out) as zf:
+        text = zf.read("SystemStructure.ssd").decode()
+    assert ('type="dmeda-ctrl.master"' in text) == (order != "jacobi")  # only non-default options
+    validate_ssd(text)
     _, ref = _run(toml)
     got_defaults, got = _run(out)
     assert got_defaults["step"] == _STEP and got_defaults["duration"] == _DURATION
@@ -57,8 +61,17 @@ def test_the_exported_archive_reimports_to_the_same_trajectory_bitwise(tmp_path,
         assert np.array_equal(got.outputs[name], col), name
 
 
+def validate_ssd(text: str) -> None:
+    """Validate SSD text against the SSP 1.0 XML schema (the copy FMPy ships, checked by lxml)."""
+    from fmpy.ssp.ssd import validate_tree
+    from lxml import etree
+
+    validate_tree(etree.fromstring(text.encode()), "SystemStructureDescription.xsd")  # raises when invalid
+
+
 def test_the_ssd_has_the_standard_structure(tmp_path):
-    """Namespaces and prefixes of SSP 1.0, required attributes, one connector per connected variable."""
+    """Valid against the SSP 1.0 schema; the standard's prefixes (libcosim matches them literally),
+    required attributes, one typed connector per input and output, values and units in place."""
     toml = _robot_toml(tmp_path)
     system, defaults = load_system(toml)
     with system:
@@ -66,6 +79,9 @@ def test_the_ssd_has_the_standard_structure(tmp_path):
     with zipfile.ZipFile(tmp_path / "robot.ssp") as zf:
         assert sorted(zf.namelist()) == ["SystemStructure.ssd", "resources/ctrl.fmu", "resources/plant.fmu"]
         text = zf.read("SystemStructure.ssd").decode()
+    validate_ssd(text)
+    with pytest.raises(Exception, match="Failed to validate"):  # the check can fail: a Connector without kind
+        validate_ssd(text.replace(' kind="input"', "", 1))
     root = ET.fromstring(text)
     ssd, ssc, ssv = (f"{{{NAMESPACES[p]}}}" for p in ("ssd", "ssc", "ssv"))
     assert (
