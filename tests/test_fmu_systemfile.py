@@ -179,3 +179,46 @@ def test_an_ssp_connection_between_m_and_mm_is_converted_a_toml_one_refused(tmp_
     assert np.allclose(res.outputs["unit_1.y"], 1000.0 * x, rtol=1e-15, atol=0)
     expected = np.concatenate([[0.0], np.cumsum(1e-3 * 1000.0 * x[:-1])])
     assert np.allclose(q, expected, rtol=1e-12, atol=1e-15)
+    linear = '<ssc:LinearTransformation factor="1000"/></ssd:Connection>'
+    ssd.write_text(ssd.read_text().replace('endConnector="u"/>', f'endConnector="u">{linear}'))
+    with pytest.raises(
+        FMUInputError, match="plant.x -> integ.u: an ssc:LinearTransformation between different units"
+    ):
+        load_system(ssd)
+
+
+def test_linear_transformations_on_connections_compose_through_a_system_connector(tmp_path):
+    """Van der Pol -> (x 2) -> connector of sub-system -> (+ 0.5) -> Feedthrough (Reference FMUs, FMI 2
+    CS): the feedthrough output is 2 x0 + 0.5 bitwise; exported and re-imported, the same bitwise."""
+    from dmeda_ctrl.fmu.systemfile import load_system
+
+    (tmp_path / "vdp.fmu").write_bytes(cache.reference_fmu("VanDerPol", 2).read_bytes())
+    (tmp_path / "ft.fmu").write_bytes(cache.reference_fmu("Feedthrough", 2).read_bytes())
+    ssd = tmp_path / "lin.ssd"
+    ssd.write_text(
+        f"""<?xml version="1.0"?>
+<ssd:SystemStructureDescription {_NS} version="1.0" name="lin"><ssd:System name="root"><ssd:Elements>
+<ssd:Component name="vdp" source="vdp.fmu"/>
+<ssd:System name="sub"><ssd:Connectors><ssd:Connector name="u" kind="input"><ssc:Real/></ssd:Connector></ssd:Connectors>
+<ssd:Elements><ssd:Component name="ft" source="ft.fmu"/></ssd:Elements><ssd:Connections>
+<ssd:Connection startConnector="u" endElement="ft" endConnector="Float64_continuous_input">
+<ssc:LinearTransformation offset="0.5"/></ssd:Connection></ssd:Connections></ssd:System>
+</ssd:Elements><ssd:Connections>
+<ssd:Connection startElement="vdp" startConnector="x0" endElement="sub" endConnector="u">
+<ssc:LinearTransformation factor="2"/></ssd:Connection>
+</ssd:Connections></ssd:System></ssd:SystemStructureDescription>"""
+    )
+    system, _ = load_system(ssd)
+    with system:
+        assert list(system.blocks) == ["vdp", "sub__ft", "unit_1"]
+        res = system.run(0.5, 0.01)
+        system.to_ssp(tmp_path / "lin.ssp")
+    x0, y = res.outputs["vdp.x0"], res.outputs["sub__ft.Float64_continuous_output"]
+    assert np.ptp(x0) > 0.1 and np.array_equal(y, 2.0 * x0 + 0.5)
+    again, _ = load_system(tmp_path / "lin.ssp")  # written as one connection with its transformation
+    with again:
+        assert np.array_equal(again.run(0.5, 0.01).outputs["sub__ft.Float64_continuous_output"], y)
+    bad = ssd.read_text().replace('factor="2"', 'factor="nan"')
+    ssd.write_text(bad)
+    with pytest.raises(FMUInputError, match="LinearTransformation factor and offset must be finite numbers"):
+        load_system(ssd)

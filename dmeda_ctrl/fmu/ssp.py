@@ -28,7 +28,11 @@ that system or, dot-separated, a variable of one of its elements (``plant.mass``
 ``robot.plant.mass``); a binding on an enclosing system overrides one on the element (the
 composing system has the last word).
 
-Not read (refused with a message where it changes the meaning): transformations on
+A connection's ``ssc:LinearTransformation`` (``end = factor·start + offset``; composed along
+a chain through system connectors) goes to :attr:`SystemSpec.transformations`; the system
+gets a conversion block for it (:func:`dmeda_ctrl.fmu.ssp_units.conversion_blocks`).
+
+Not read (refused with a message where it changes the meaning): map transformations on
 connections, mapping transformations other than ``ssc:LinearTransformation``, signal
 dictionaries; elements other than FMU components and systems are ignored.
 
@@ -68,6 +72,8 @@ SEPARATOR = "__"
 #: A connection end: ``("c", instance, connector)`` of a component, ``("s", path, connector)``
 #: of a system (*path*: the names of the systems from the top one down).
 _Node = tuple[str, Any, str]
+#: ``ssc:LinearTransformation`` of a connection: ``(factor, offset)``, end = factor·start + offset.
+_Linear = tuple[float, float]
 
 
 @dataclass
@@ -84,6 +90,7 @@ class _Tree:
     bound: set[_Node] = field(default_factory=set)
     layered: list[tuple[int, str, Any]] = field(default_factory=list)
     pending: list[tuple[tuple[str, ...], str, Any]] = field(default_factory=list)
+    transforms: dict[tuple[_Node, _Node], _Linear] = field(default_factory=dict)
 
 
 def _label(path: tuple[str, ...]) -> str:
@@ -179,25 +186,56 @@ def _connections(tree: _Tree, system: ET.Element, path: tuple[str, ...]) -> None
         a = (c.get("startElement") or "", c.get("startConnector") or "")
         b = (c.get("endElement") or "", c.get("endConnector") or "")
         what = f"connection {'.'.join(filter(None, a))} -> {'.'.join(filter(None, b))} in system {_label(path)!r}"
-        if child(c, "LinearTransformation") is not None or child(c, "MapTransformation") is not None:
-            raise FMUInputError(f"{tree.where}: {what}: transformations are not supported")
+        if any(child(c, k) is not None for k in ("MapTransformation", "BooleanMappingTransformation")):
+            raise FMUInputError(
+                f"{tree.where}: {what}: only ssc:LinearTransformation is supported on connections"
+            )
         start = _endpoint(tree, path, *a, what)
         end = _endpoint(tree, path, *b, what)
+        linear = child(c, "LinearTransformation")
+        if linear is not None:
+            tree.transforms[(start, end)] = _linear(linear, f"{tree.where}: {what}")
         if start not in tree.edges:
             tree.starts.append(start)
         tree.edges.setdefault(start, []).append(end)
 
 
-def _reach(tree: _Tree, node: _Node, seen: set[_Node] | None = None) -> list[tuple[_Node, tuple[_Node, ...]]]:
-    """The component connectors *node* feeds, each with the system connectors on the way."""
+def _linear(el: ET.Element, what: str) -> _Linear:
+    try:
+        factor, offset = float(el.get("factor", "1")), float(el.get("offset", "0"))
+    except ValueError:
+        factor = offset = math.nan
+    if not (math.isfinite(factor) and math.isfinite(offset)):
+        raise FMUInputError(
+            f"{what}: ssc:LinearTransformation factor and offset must be finite numbers, got "
+            f"{el.get('factor')!r} and {el.get('offset')!r}"
+        )
+    return factor, offset
+
+
+def _then(first: _Linear | None, second: _Linear | None) -> _Linear | None:
+    """*first*, then *second* (None: the identity)."""
+    if first is None or second is None:
+        return first or second
+    return second[0] * first[0], second[0] * first[1] + second[1]
+
+
+#: What a connector feeds: (component connector, system connectors passed, transformation).
+_Reached = tuple[_Node, tuple[_Node, ...], "_Linear | None"]
+
+
+def _reach(tree: _Tree, node: _Node, seen: set[_Node] | None = None) -> list[_Reached]:
+    """The component connectors *node* feeds, each with the system connectors on the way and
+    the connections' linear transformations composed."""
     seen = seen if seen is not None else {node}
-    out: list[tuple[_Node, tuple[_Node, ...]]] = []
+    out: list[_Reached] = []
     for nxt in tree.edges.get(node, []):
+        here = tree.transforms.get((node, nxt))
         if nxt[0] == "c":
-            out.append((nxt, ()))
+            out.append((nxt, (), here))
         elif nxt not in seen:
             seen.add(nxt)
-            out.extend((end, (nxt, *via)) for end, via in _reach(tree, nxt, seen))
+            out.extend((end, (nxt, *via), _then(here, t)) for end, via, t in _reach(tree, nxt, seen))
     return out
 
 
@@ -212,12 +250,14 @@ def _resolve_connections(tree: _Tree) -> None:
     for start in tree.starts:
         if start[0] != "c":
             continue
-        for end, via in _reach(tree, start):
+        for end, via, linear in _reach(tree, start):
             pair = (_name(start), _name(end))
             fed.update(via)
             if pair in spec.connection_units:
                 continue
             spec.connections.append(pair)
+            if linear is not None:
+                spec.transformations[pair] = linear
             spec.connection_units[pair] = [
                 (f"connector {n[2]} of system {_label(n[1])}", u)
                 for n in via
@@ -234,14 +274,15 @@ def _resolve_connections(tree: _Tree) -> None:
                 )
 
 
-def _bound(tree: _Tree, path: tuple[str, ...], name: str) -> list[str]:
-    """The ``instance.variable`` names a binding *name* of the system at *path* sets."""
+def _bound(tree: _Tree, path: tuple[str, ...], name: str) -> list[tuple[str, _Linear | None]]:
+    """The ``instance.variable`` names a binding *name* of the system at *path* sets (with the
+    transformation of the connections the value passes)."""
     if name in tree.connectors[path]:
         node = ("s", path, name)
         reached = _reach(tree, node)
         tree.bound.add(node)
-        tree.bound.update(n for _, via in reached for n in via)  # the connectors it passes are fed
-        targets = [_name(end) for end, _ in reached]
+        tree.bound.update(n for _, via, _ in reached for n in via)  # the connectors it passes are fed
+        targets = [(_name(end), linear) for end, _, linear in reached]
         if not targets:
             raise FMUInputError(
                 f"{tree.where}: binding {name!r} of system {_label(path)!r}: the connector feeds no component"
@@ -251,7 +292,7 @@ def _bound(tree: _Tree, path: tuple[str, ...], name: str) -> list[str]:
     elements = tree.elements[path]
     if dot and first in elements:
         inst = elements[first]
-        return [f"{inst}.{rest}"] if inst is not None else _bound(tree, path + (first,), rest)
+        return [(f"{inst}.{rest}", None)] if inst is not None else _bound(tree, path + (first,), rest)
     choices = list(tree.connectors[path]) + [f"{e}." for e in elements]
     close = difflib.get_close_matches(name, choices, n=1)
     hint = f" (did you mean {close[0]!r}?)" if close else ""
@@ -336,6 +377,14 @@ def _number(raw: str, what: str, where: str) -> float:
     return value
 
 
+def _transformed(value: Any, linear: _Linear | None, what: str) -> Any:
+    if linear is None:
+        return value
+    if not isinstance(value, float):
+        raise FMUInputError(f"{what}: a linear transformation applies to Real values, got {value!r}")
+    return linear[0] * value + linear[1]
+
+
 def read_ssd(path: str | os.PathLike[str], base: Path | None = None) -> SystemSpec:
     """Read the components, connections, bound values, units and default experiment of a ``.ssd``.
 
@@ -364,7 +413,8 @@ def read_ssd(path: str | os.PathLike[str], base: Path | None = None) -> SystemSp
     tree = _Tree(where, base or path.resolve().parent, spec)
     _walk(tree, system, (system.get("name") or "root",))
     for path_, name, value in tree.pending:
-        tree.layered.extend((len(path_), key, value) for key in _bound(tree, path_, name))
+        for key, linear in _bound(tree, path_, name):
+            tree.layered.append((len(path_), key, _transformed(value, linear, f"{where}: binding {name!r}")))
     _resolve_connections(tree)
     for _, key, value in sorted(tree.layered, key=lambda t: -t[0]):  # inner first: the outer overrides
         spec.bindings[key] = value

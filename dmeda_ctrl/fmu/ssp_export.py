@@ -19,8 +19,9 @@ literally. The archive is written to a temporary file beside the target and rena
 (:func:`dmeda_ctrl.io.atomic_path`); the target is checked first
 (:func:`dmeda_ctrl.io.check_output_file`: not a folder, not one of the FMUs).
 
-The unit conversion blocks an SSP import put in a connection (:mod:`.ssp_units`) are
-written as that connection: the FMUs' units give the conversion again on re-import.
+The conversion blocks an SSP import put in a connection (:mod:`.ssp_units`) are written as
+that connection: a unit conversion plainly (the FMUs' units give it again on re-import), a
+linear transformation with its ``ssc:LinearTransformation``.
 Refused (one-line :class:`~dmeda_ctrl.errors.FMUInputError`): native and signal blocks (no
 FMU to put in the archive: export them as FMUs first), array values (SSP 1.0 has none), and
 an FMU run through the interface a re-import would not choose (SSP does not name it).
@@ -178,16 +179,23 @@ def _resources(blocks: Mapping[str, FMUBlock]) -> dict[str, tuple[str, Path]]:
     return out
 
 
-def _connections(system: Any) -> list[tuple[str, str]]:
-    """The connections, those through a unit conversion block as the connection it converts."""
-    converted = {n: b.unit_conversion[:2] for n, b in system.blocks.items() if hasattr(b, "unit_conversion")}
+def _connections(system: Any) -> list[tuple[str, str, str]]:
+    """``(source, target, transformation XML)``: a conversion block as the connection it
+    converts (a unit conversion comes back from the units, a linear transformation is written)."""
+    converted = {n: b.unit_conversion for n, b in system.blocks.items() if hasattr(b, "unit_conversion")}
     out = []
     for c in system.connections:
         inst = c.target.partition(".")[0]
         if inst in converted:
-            out.append(converted[inst])
+            src, dst, factor, offset, kind = converted[inst]
+            linear = (
+                f'<ssc:LinearTransformation factor="{factor!r}" offset="{offset!r}"/>'
+                if kind == "linear"
+                else ""
+            )
+            out.append((src, dst, linear))
         elif c.source.partition(".")[0] not in converted:
-            out.append((c.source, c.target))
+            out.append((c.source, c.target, ""))
     return out
 
 
@@ -238,10 +246,11 @@ def ssd_text(
         lines += ["<ssd:Connectors>", *_connectors(b), "</ssd:Connectors>", *_bindings(inst, values[inst])]
         lines.append("</ssd:Component>")
     lines.append("</ssd:Elements><ssd:Connections>")
-    for source, target in _connections(system):
+    for source, target, linear in _connections(system):
         (si, _, sv), (ti, _, tv) = source.partition("."), target.partition(".")
+        attrs = _attrs(startElement=si, startConnector=sv, endElement=ti, endConnector=tv)
         lines.append(
-            f"<ssd:Connection{_attrs(startElement=si, startConnector=sv, endElement=ti, endConnector=tv)}/>"
+            f"<ssd:Connection{attrs}>{linear}</ssd:Connection>" if linear else f"<ssd:Connection{attrs}/>"
         )
     lines.append("</ssd:Connections></ssd:System>")
     lines += _experiment(start_time, duration, step, system.options)

@@ -234,18 +234,24 @@ def _free_name(taken: set[str]) -> str:
 
 
 def conversion_blocks(
-    conversions: Mapping[tuple[str, str], Conversion], connections: Sequence[tuple[str, str]], taken: set[str]
+    conversions: Mapping[tuple[str, str], Conversion],
+    connections: Sequence[tuple[str, str]],
+    taken: set[str],
+    linear: Mapping[tuple[str, str], Conversion] | None = None,
 ) -> tuple[list[NativeBlock], list[tuple[str, str]]]:
-    """A native block ``y = factor·u + offset`` in each converted connection.
+    """A native block ``y = factor·u + offset`` in each converted or transformed connection.
 
     Parameters
     ----------
     conversions : mapping
-        From :func:`check_units`.
+        Unit conversions, from :func:`check_units`.
     connections : sequence of (str, str)
         The system's connections.
     taken : set of str
         Instance names in use (the blocks are named ``unit_1``, ``unit_2``, ... beside them).
+    linear : mapping, optional
+        The connections' ``ssc:LinearTransformation`` elements (:attr:`SystemSpec.transformations`);
+        a connection cannot have both.
 
     Returns
     -------
@@ -253,18 +259,27 @@ def conversion_blocks(
         ``(blocks, connections)``: the conversion blocks (direct feedthrough: the value of
         the same communication point, converted) and the connections through them.
     """
+    linear = linear or {}
+    both = [c for c in connections if c in conversions and c in linear]
+    if both:
+        src, dst = both[0]
+        raise FMUInputError(
+            f"connection {src} -> {dst}: an ssc:LinearTransformation between different units; make the "
+            "units equal, or drop the transformation and let the units convert"
+        )
     blocks, out = [], []
     for src, dst in connections:
-        if (src, dst) not in conversions:
+        kind = "unit" if (src, dst) in conversions else "linear" if (src, dst) in linear else None
+        if kind is None:
             out.append((src, dst))
             continue
-        factor, offset = conversions[(src, dst)]
+        factor, offset = conversions.get((src, dst)) or linear[(src, dst)]
         name = _free_name(taken)
         x, u, t, p = ca.SX(0, 1), ca.SX.sym("u"), ca.SX.sym("t"), ca.SX(0, 1)
         y = factor * u + offset if offset else factor * u
         function = ca.Function(name, [x, u, t, p], [y, x])
         block = NativeBlock(name, function, inputs=["u"], outputs=["y"])
-        block.unit_conversion = (src, dst, factor, offset)  # type: ignore[attr-defined]
+        block.unit_conversion = (src, dst, factor, offset, kind)  # type: ignore[attr-defined]
         blocks.append(block)
         out += [(src, f"{name}.u"), (f"{name}.y", dst)]
     return blocks, out

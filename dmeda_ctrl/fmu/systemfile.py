@@ -250,7 +250,12 @@ def build_system(spec: SystemSpec, config: Any = None, **overrides: Any) -> Syst
         parameters, start = _split_bindings(blocks, spec)
         by_name = {b.name: b for b in blocks}
         conversions = check_units(by_name, spec, convert=spec.source.suffix.lower() in (".ssd", ".ssp"))
-        converters, connections = conversion_blocks(conversions, spec.connections, set(by_name))
+        try:
+            converters, connections = conversion_blocks(
+                conversions, spec.connections, set(by_name), spec.transformations
+            )
+        except FMUInputError as exc:
+            raise FMUInputError(f"{where}: {exc}") from None
         blocks += converters
         system = System(blocks, connections, parameters, start, options)
     except BaseException:

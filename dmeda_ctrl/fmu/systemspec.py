@@ -43,6 +43,8 @@ class SystemSpec:
         SSP ``ssd:Units``: unit name -> :class:`~dmeda_ctrl.fmu.units.BaseUnit`.
     connection_units : dict
         SSP: connection -> ``[(what, unit), ...]`` of the system connectors it passes.
+    transformations : dict
+        SSP: connection -> ``(factor, offset)`` of its ``ssc:LinearTransformation`` (composed).
     cleanup : list of callables
         Run when the system is closed (temporary extraction of an ``.ssp``).
     """
@@ -59,4 +61,5 @@ class SystemSpec:
     units: dict[str, str] = field(default_factory=dict)
     unit_definitions: dict[str, Any] = field(default_factory=dict)
     connection_units: dict[tuple[str, str], list[tuple[str, str]]] = field(default_factory=dict)
+    transformations: dict[tuple[str, str], tuple[float, float]] = field(default_factory=dict)
     cleanup: list[Callable[[], None]] = field(default_factory=list)
