@@ -224,3 +224,13 @@ def test_libcosim_runs_an_exported_fmu_as_the_toolbox_does(tmp_path):
     assert np.all(rows[:, 2] == 1.5)  # the binding reached libcosim
     assert np.array_equal(rows[:, 0], ours.outputs["vdp.x0"][1:])
     assert np.array_equal(rows[:, 1], ours.outputs["vdp.x1"][1:])
+
+
+def test_export_refuses_an_interface_an_importer_would_not_choose(tmp_path):
+    """Van der Pol (ME and CS) forced to ME: SSP names no interface and importers take CS."""
+    (tmp_path / "vdp.fmu").write_bytes(cache.reference_fmu("VanDerPol", 2).read_bytes())
+    (tmp_path / "me.toml").write_text('[fmus]\nvdp = { path = "vdp.fmu", interface = "ME" }\n')
+    system, _ = load_system(tmp_path / "me.toml")
+    with system, pytest.raises(FMUInputError, match="vdp runs as ME, but SSP does not name the interface"):
+        system.to_ssp(tmp_path / "me.ssp")
+    assert not (tmp_path / "me.ssp").exists()

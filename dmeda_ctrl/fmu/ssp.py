@@ -10,7 +10,7 @@ files, renamed by ``ssm:ParameterMapping``\\ s; :mod:`.ssp_values`), the units o
 connectors and the ``ssd:Units`` definitions (checked against the FMUs' own units when the
 FMUs are opened, :mod:`.ssp_units`), and the start/stop time of ``ssd:DefaultExperiment``.
 
-Nested systems are flattened as the standard describes them (and OMSimulator runs them):
+Nested systems are flattened as the standard describes them:
 a component ``plant`` of the sub-system ``robot`` is the instance ``robot__plant`` (the
 names joined by :data:`SEPARATOR`: an instance name of :class:`~dmeda_ctrl.fmu.system.System`
 is an identifier, and ``.`` separates it from the variable); its SSP name ``robot.plant``

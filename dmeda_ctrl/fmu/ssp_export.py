@@ -30,6 +30,7 @@ an FMU run through the interface a re-import would not choose (SSP does not name
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import zipfile
 from collections.abc import Mapping
@@ -37,6 +38,8 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 from xml.sax.saxutils import quoteattr
+
+import numpy as np
 
 from dmeda_ctrl.errors import FMUInputError
 from dmeda_ctrl.io import atomic_path, check_output_file
@@ -62,27 +65,35 @@ def _attrs(**kw: Any) -> str:
 
 def _typed(value: Any, what: str) -> str:
     """An ``ssv:`` typed value element."""
-    if isinstance(value, bool):
-        return f'<ssv:Boolean value="{str(value).lower()}"/>'
-    if isinstance(value, int):
-        return f'<ssv:Integer value="{value}"/>'
-    if isinstance(value, float):
+    if isinstance(value, (bool, np.bool_)):
+        return f'<ssv:Boolean value="{str(bool(value)).lower()}"/>'
+    if isinstance(value, numbers.Integral):
+        return f'<ssv:Integer value="{int(value)}"/>'
+    if isinstance(value, numbers.Real):
         if not math.isfinite(value):
             raise FMUInputError(f"SSP export: {what}: the value {value!r} is not finite")
-        return f'<ssv:Real value="{value!r}"/>'
+        return f'<ssv:Real value="{float(value)!r}"/>'
     if isinstance(value, str):
         return f"<ssv:String{_attrs(value=value)}/>"
     raise FMUInputError(f"SSP export: {what}: {value!r} has no SSP 1.0 form (scalars only, no arrays)")
 
 
-def _connectors(block: FMUBlock) -> list[str]:
-    out = []
+def _connector_names(block: FMUBlock) -> dict[str, str]:
+    """Input/output name -> its ``ssc:`` type, for the scalars SSP 1.0 can type."""
+    out = {}
     for name, port in block.variables.items():
         if port.causality not in ("input", "output") or port.shape:
             continue
         kind = _SSC_TYPES.get(port.type, "Integer" if port.type.startswith(("Int", "UInt")) else None)
-        if kind is None:
-            continue
+        if kind is not None:
+            out[name] = kind
+    return out
+
+
+def _connectors(block: FMUBlock) -> list[str]:
+    out = []
+    for name, kind in _connector_names(block).items():
+        port = block.variables[name]
         v = block.handle.variables[name]
         unit = (v.unit or getattr(v.declaredType, "unit", None)) if kind == "Real" else None
         out.append(
@@ -246,7 +257,14 @@ def ssd_text(
         lines += ["<ssd:Connectors>", *_connectors(b), "</ssd:Connectors>", *_bindings(inst, values[inst])]
         lines.append("</ssd:Component>")
     lines.append("</ssd:Elements><ssd:Connections>")
+    declared = {f"{inst}.{n}" for inst, b in blocks.items() for n in _connector_names(b)}
     for source, target, linear in _connections(system):
+        for end in (source, target):
+            if end not in declared:
+                raise FMUInputError(
+                    f"SSP export: connection {source} -> {target}: {end} has no SSP 1.0 connector "
+                    "(arrays, Binary and Clock variables have none)"
+                )
         (si, _, sv), (ti, _, tv) = source.partition("."), target.partition(".")
         attrs = _attrs(startElement=si, startConnector=sv, endElement=ti, endConnector=tv)
         lines.append(

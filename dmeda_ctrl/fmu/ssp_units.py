@@ -35,8 +35,6 @@ from .ssp_values import child, children
 from .units import BaseUnit, parse_unit
 
 __all__ = [
-    "UnitDefinition",
-    "Conversion",
     "read_unit_definitions",
     "check_units",
     "conversion_blocks",
