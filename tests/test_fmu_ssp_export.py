@@ -147,9 +147,10 @@ def _libcosim_values(execution, index, names, n):
 def test_libcosim_runs_the_exported_archive(tmp_path):
     """libcosim loads the archive (CosimExecution.from_ssp_file): bitwise its own API run of the same
     system (so it read every connection and the mass). Against the toolbox: within 10 % of each
-    signal's range over 0.2 s (measured 0.4-6 %; the start from rest, far from the circle, is fast):
-    libcosim hands outputs over after the step, so the controller's torque lags one step of 1 ms,
-    where the toolbox evaluates the direct feedthrough within the step (as OMSimulator does)."""
+    signal's range over 0.2 s at 1 ms (measured 0.7-6 %; the start from rest, far from the circle,
+    is fast), and the gap doubles (x 1.6 to 3) at 2 ms: first order in the step, as the lag it is -
+    libcosim hands outputs over after the step, so the controller's torque lags one step, where
+    the toolbox evaluates the direct feedthrough within the step (as OMSimulator does)."""
     pytest.importorskip("libcosimpy", reason="libcosimpy (the test extra) is not installed")
     from fmpy import read_model_description
     from libcosimpy.CosimExecution import CosimExecution
@@ -184,9 +185,24 @@ def test_libcosim_runs_the_exported_archive(tmp_path):
     api_rows = _libcosim_values(api, index["plant"], names, n)
     assert np.array_equal(ssp_rows, api_rows)
     assert np.max(np.abs(ssp_rows[:, 0])) > 0.01  # it moved
-    for j, s in enumerate(_STATES):
-        gap = np.max(np.abs(ssp_rows[:, j] - ours.outputs[f"plant.{s}"][1:]))
-        assert gap < 0.1 * np.ptp(ours.outputs[f"plant.{s}"]), (s, gap)
+    gaps = {}
+    for h, rows, run in ((_STEP, ssp_rows, ours), (2 * _STEP, None, None)):
+        if rows is None:  # the same system at twice the step: the archive's step read by libcosim
+            system, _ = load_system(toml)
+            with system:
+                run = system.run(_DURATION, h)
+                system.to_ssp(tmp_path / "robot2.ssp", _DURATION, h)
+            twice = CosimExecution.from_ssp_file(ssp_path=str(tmp_path / "robot2.ssp"))
+            rows = _libcosim_values(twice, twice.slave_index_from_instance_name("plant"), names, n // 2)
+        gaps[h] = np.array(
+            [
+                np.max(np.abs(rows[:, j] - run.outputs[f"plant.{s}"][1:])) / np.ptp(run.outputs[f"plant.{s}"])
+                for j, s in enumerate(_STATES)
+            ]
+        )
+    assert np.all(gaps[_STEP] < 0.1), gaps[_STEP]
+    ratio = gaps[2 * _STEP] / gaps[_STEP]  # measured 1.9-2.5: the gap is first order in h, a lag
+    assert np.all((ratio > 1.6) & (ratio < 3.0)), ratio
 
 
 def test_libcosim_runs_an_exported_fmu_as_the_toolbox_does(tmp_path):
