@@ -105,6 +105,9 @@ def test_the_ssd_has_the_standard_structure(tmp_path):
     assert len(connections) == 7
     for c in connections:
         assert all(c.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector"))
+    defined = {u.get("name"): u.find(f"{ssc}BaseUnit").attrib for u in root.iter(f"{ssc}Unit")}
+    assert defined["N.m"] == {"kg": "1", "m": "2", "s": "-2"} and defined["m/s"] == {"m": "1", "s": "-1"}
+    assert set(units.values()) <= set(defined)
     exp = root.find(f"{ssd}DefaultExperiment")
     assert float(exp.get("startTime")) == 0.0 and float(exp.get("stopTime")) == _DURATION
 

@@ -4,7 +4,8 @@
 out.ssp``) writes ``SystemStructure.ssd`` and the FMUs under ``resources/``:
 
 - one ``ssd:Component`` per FMU block, with an ``ssd:Connector`` (kind, ``ssc:Real unit=``
-  from the FMU, ``ssc:Integer``/``ssc:Boolean``/``ssc:String``) for each input and output;
+  from the FMU, ``ssc:Integer``/``ssc:Boolean``/``ssc:String``) for each input and output,
+  and the units used defined in ``ssd:Units`` (SI base units from the FMUs' definitions);
 - the connections (``ssd:Connection`` between component connectors);
 - the parameter and start values as the component's inline ``ssd:ParameterBindings``
   (in SSP a bound value is the variable's start value, whatever its causality);
@@ -47,6 +48,7 @@ from dmeda_ctrl.io import atomic_path, check_output_file
 from .blocks import Block, FMUBlock
 from .reader import _select_interface
 from .ssp_values import NAMESPACES
+from .units import parse_unit
 
 __all__ = ["write_ssp", "ssd_text", "MASTER_ANNOTATION", "OSP_NAMESPACE", "DMEDA_NAMESPACE"]
 
@@ -90,16 +92,61 @@ def _connector_names(block: FMUBlock) -> dict[str, str]:
     return out
 
 
+def _unit(block: FMUBlock, name: str) -> str | None:
+    v = block.handle.variables[name]
+    return v.unit or getattr(v.declaredType, "unit", None) or None
+
+
 def _connectors(block: FMUBlock) -> list[str]:
     out = []
     for name, kind in _connector_names(block).items():
         port = block.variables[name]
-        v = block.handle.variables[name]
-        unit = (v.unit or getattr(v.declaredType, "unit", None)) if kind == "Real" else None
+        unit = _unit(block, name) if kind == "Real" else None
         out.append(
             f"<ssd:Connector{_attrs(name=name, kind=port.causality)}><ssc:{kind}{_attrs(unit=unit)}/></ssd:Connector>"
         )
     return out
+
+
+_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def _units(blocks: Mapping[str, FMUBlock]) -> list[str]:
+    """``ssd:Units``: the connectors' units with their SI base units, from the FMUs' definitions
+    (else the toolbox's notation, :func:`~dmeda_ctrl.fmu.units.parse_unit`)."""
+    used = sorted(
+        {
+            u
+            for b in blocks.values()
+            for n, k in _connector_names(b).items()
+            if k == "Real" and (u := _unit(b, n))
+        }
+    )
+    lines = []
+    for name in used:
+        base = next(
+            (
+                u.baseUnit
+                for b in blocks.values()
+                for u in b.handle.model_description.unitDefinitions or []
+                if u.name == name and u.baseUnit is not None
+            ),
+            None,
+        )
+        if base is not None:
+            exps = [int(getattr(base, k, 0) or 0) for k in _BASE]
+            factor, offset = float(base.factor or 1.0), float(base.offset or 0.0)
+        else:
+            try:
+                parsed = parse_unit(name)
+            except FMUInputError:
+                continue  # defined nowhere: the name alone, as the FMU has it
+            exps, factor, offset = list(parsed.exponents), parsed.factor, 0.0
+        attrs = {k: e for k, e in zip(_BASE, exps) if e}
+        attrs.update({"factor": repr(factor)} if factor != 1.0 else {})
+        attrs.update({"offset": repr(offset)} if offset != 0.0 else {})
+        lines.append(f"<ssc:Unit{_attrs(name=name)}><ssc:BaseUnit{_attrs(**attrs)}/></ssc:Unit>")
+    return ["<ssd:Units>", *lines, "</ssd:Units>"] if lines else []
 
 
 def _bindings(inst: str, values: Mapping[str, Any]) -> list[str]:
@@ -271,6 +318,7 @@ def ssd_text(
             f"<ssd:Connection{attrs}>{linear}</ssd:Connection>" if linear else f"<ssd:Connection{attrs}/>"
         )
     lines.append("</ssd:Connections></ssd:System>")
+    lines += _units(blocks)
     lines += _experiment(start_time, duration, step, system.options)
     lines.append("</ssd:SystemStructureDescription>")
     return "\n".join(lines) + "\n"
