@@ -142,7 +142,7 @@ def _units(blocks: Mapping[str, FMUBlock]) -> list[str]:
             except FMUInputError:
                 continue  # defined nowhere: the name alone, as the FMU has it
             exps, factor, offset = list(parsed.exponents), parsed.factor, 0.0
-        attrs = {k: e for k, e in zip(_BASE, exps) if e}
+        attrs: dict[str, Any] = {k: e for k, e in zip(_BASE, exps) if e}
         attrs.update({"factor": repr(factor)} if factor != 1.0 else {})
         attrs.update({"offset": repr(offset)} if offset != 0.0 else {})
         lines.append(f"<ssc:Unit{_attrs(name=name)}><ssc:BaseUnit{_attrs(**attrs)}/></ssc:Unit>")
