@@ -233,3 +233,7 @@ def test_nested_system_errors_name_the_system_and_connector(tmp_path):
     )
     with pytest.raises(FMUInputError, match="both flatten to the instance name 'robot__body__plant'"):
         read_ssd(nested_robot_ssd(tmp_path, extra_root=clash))
+    deep = "".join(f'<ssd:System name="s{i}"><ssd:Elements>' for i in range(70))
+    deep += "</ssd:Elements></ssd:System>" * 70
+    with pytest.raises(FMUInputError, match="is nested more than 64 systems deep"):
+        read_ssd(nested_robot_ssd(tmp_path, extra_root=deep))

@@ -68,6 +68,8 @@ __all__ = ["read_ssp", "read_ssd", "SEPARATOR"]
 _FMU_TYPES = ("application/x-fmu-sharedlibrary", None, "")
 #: Joins the names of nested systems and of the component into the instance name.
 SEPARATOR = "__"
+#: Deepest nesting of systems read (a guard against a runaway file, far beyond real systems).
+MAX_DEPTH = 64
 
 #: A connection end: ``("c", instance, connector)`` of a component, ``("s", path, connector)``
 #: of a system (*path*: the names of the systems from the top one down).
@@ -132,6 +134,10 @@ def _component(tree: _Tree, el: ET.Element, path: tuple[str, ...], name: str) ->
 
 def _walk(tree: _Tree, system: ET.Element, path: tuple[str, ...]) -> None:
     """Collect the components, connectors, connections and bindings of *system* and below."""
+    if len(path) > MAX_DEPTH:
+        raise FMUInputError(
+            f"{tree.where}: system {_label(path[:3])}... is nested more than {MAX_DEPTH} systems deep"
+        )
     tree.connectors[path] = _connector_units(system)
     elements: dict[str, str | None] = {}
     tree.elements[path] = elements
