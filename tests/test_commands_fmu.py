@@ -557,10 +557,10 @@ def test_export_robot_discrete_controller_cosimulated_with_the_plant_fmu_equals_
     from dmeda_ctrl.fmu.blocks import FMUBlock
     from dmeda_ctrl.fmu.native import SignalBlock
     from dmeda_ctrl.fmu.system import System
-    from dmeda_ctrl.models.tracking_loop import closed_loop
     from dmeda_ctrl.models.discrete_robot import discretise_dme_da
     from dmeda_ctrl.models.plant import PLANT_STATES
     from dmeda_ctrl.models.sampled_robot import simulate_sampled_robot
+    from dmeda_ctrl.models.tracking_loop import closed_loop
     from dmeda_ctrl.reference_table import REFERENCE_LAYOUT
 
     T = 0.01

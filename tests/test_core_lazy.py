@@ -175,7 +175,7 @@ def test_no_source_file_imports_a_renamed_modules_old_path():
             rel = path.relative_to(folder).with_suffix("").parts
             files[path] = ".".join([name, *rel[:-1]]) if rel[-1] != "__init__" or len(rel) > 1 else name
     files.update({p: "tests" for p in (root / "tests").rglob("*.py") if p.name != "test_core_lazy.py"})
-    files.update({p: "examples" for p in (root / "examples").rglob("*.py")})
+    files.update(dict.fromkeys((root / "examples").rglob("*.py"), "examples"))
     offenders = [
         f"{path.relative_to(root)}: {name}"
         for path, package in files.items()

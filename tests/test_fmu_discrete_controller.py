@@ -153,10 +153,10 @@ def test_robot_controller_fmu_with_the_robot_plant_fmu_equals_track_period(tmp_p
     runs: the same RK4 substeps) to 1e-9 over 200 samples (2 s; measured: bit for bit); the
     first two torques (the same inputs) bit for bit."""
     from dmeda_ctrl.fmu.export import export_plant_fmu
-    from dmeda_ctrl.models.tracking_loop import closed_loop
     from dmeda_ctrl.models.discrete_robot import discretise_dme_da
     from dmeda_ctrl.models.plant import PLANT_STATES
     from dmeda_ctrl.models.sampled_robot import simulate_sampled_robot
+    from dmeda_ctrl.models.tracking_loop import closed_loop
     from dmeda_ctrl.reference_table import REFERENCE_LAYOUT
 
     loop = closed_loop(reference="circle")

@@ -94,8 +94,8 @@ def robot_discrete_controller(
     ModelError
         A ``fal`` ESO, bad period, method, form or delay; a bad reference.
     """
-    from dmeda_ctrl.models.tracking_loop import closed_loop
     from dmeda_ctrl.models.discrete_robot import discretise_dme_da
+    from dmeda_ctrl.models.tracking_loop import closed_loop
 
     ctrl = discretise_dme_da(period, method, form, config=config, delay_samples=delay_samples)
     eso0 = closed_loop(config, reference).x0()[5:9]
