@@ -35,9 +35,15 @@ import numpy as np
 from dmeda_ctrl.config import Config, ESOGains, KinematicGains, default_config
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.models.eso import eso_model
-from dmeda_ctrl.models.kinematic import kinematic_model, reference_rate
+from dmeda_ctrl.models.kinematic import kinematic_model
 from dmeda_ctrl.models.plant import DISTURBANCE_INPUT_NAMES, plant_model
-from dmeda_ctrl.models.velocity import get_velocity_controller
+from dmeda_ctrl.models.robot_loop import (
+    error_rate_function,
+    pose_from_errors,
+    reference_vector,
+    static_velocity_controller,
+    steady_state,
+)
 from dmeda_ctrl.options import require_finite
 
 from .linearisation import LinearisationResult, linearise_function
@@ -59,29 +65,6 @@ TRACKING_STATE_NAMES = ERROR_STATE_NAMES + ("v", "omega", "z1_v", "z1_omega", "z
 
 def _finite(name: str, value: Any) -> float:
     return require_finite(name, value, AnalysisError)
-
-
-def _reference(v_ref: float, omega_ref: float, heading: float) -> ca.DM:
-    return ca.DM([0.0, 0.0, heading, v_ref, omega_ref, 0.0, 0.0])
-
-
-def _pose_from_errors(e, ref):
-    """Pose q whose robot-frame errors w.r.t. *ref* are *e* (inverse of tracking_errors)."""
-    theta = ref[2] - e[2]
-    c, s = ca.cos(theta), ca.sin(theta)
-    dx = c * e[0] - s * e[1]
-    dy = s * e[0] + c * e[1]
-    return ca.vertcat(ref[0] - dx, ref[1] - dy, theta)
-
-
-def _error_rate_function(errors: ca.Function) -> ca.Function:
-    """ė = ∂E/∂q q̇ + ∂E/∂ref ṙef for the error map E = errors(q, ref)."""
-    q = ca.SX.sym("q", 3)
-    ref = ca.SX.sym("ref", 7)
-    qdot = ca.SX.sym("qdot", 3)
-    e = errors(q, ref)
-    edot = ca.jtimes(e, q, qdot) + ca.jtimes(e, ref, reference_rate(ref))
-    return ca.Function("error_rate", [q, ref, qdot], [edot], ["q", "ref", "qdot"], ["edot"])
 
 
 def kinematic_error_function(
@@ -107,13 +90,15 @@ def kinematic_error_function(
         ``kinematic_error(e, dV) -> edot``.
     """
     kin = kinematic_model(gains or KinematicGains())
-    ref = _reference(_finite("v_ref", v_ref), _finite("omega_ref", omega_ref), _finite("heading", heading))
+    ref = reference_vector(
+        _finite("v_ref", v_ref), _finite("omega_ref", omega_ref), _finite("heading", heading)
+    )
     e = ca.SX.sym("e", 3)
     dv = ca.SX.sym("dV", 2)
-    q = _pose_from_errors(e, ref)
+    q = pose_from_errors(e, ref)
     vel = kin.f(q, ref) + dv
     qdot = ca.vertcat(vel[0] * ca.cos(q[2]), vel[0] * ca.sin(q[2]), vel[1])
-    edot = _error_rate_function(kin.errors)(q, ref, qdot)
+    edot = error_rate_function(kin.errors)(q, ref, qdot)
     return ca.Function("kinematic_error", [e, dv], [edot], ["e", "dV"], ["edot"])
 
 
@@ -196,29 +181,6 @@ class ErrorLoop:
     state_names: tuple[str, ...] = TRACKING_STATE_NAMES
 
 
-def _static_controller(name: str, config: Config) -> Any:
-    """The velocity controller *name*; the error models need a static one (no states)."""
-    ctrl = get_velocity_controller(name, config)
-    if ctrl.n_states:
-        raise AnalysisError(
-            f"controller {name!r} has internal states; the error model supports static velocity controllers (dme-da)"
-        )
-    return ctrl
-
-
-def _steady_state(
-    plant: Any, p: ca.DM, v_ref: float, omega_ref: float, heading: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Steady state on the reference (e = 0, V = V_r, z = (V_r, x_t)) and ∂(M̄⁻¹B̄τ)/∂τ."""
-    tau0 = ca.SX.sym("tau", 2)
-    jac = ca.Function("m", [tau0], [ca.jacobian(plant.control_acc(tau0, p), tau0)])
-    macc = np.asarray(ca.densify(jac(ca.DM.zeros(2))), dtype=float)
-    xt = np.asarray(
-        plant.disturbance(ca.vertcat(0.0, 0.0, heading, v_ref, omega_ref), p, ca.DM.zeros(5)), dtype=float
-    ).ravel()
-    return np.array([0.0, 0.0, 0.0, v_ref, omega_ref, v_ref, omega_ref, xt[0], xt[1]]), macc
-
-
 def tracking_error_loop(
     config: Config | None = None,
     v_ref: float = 0.5,
@@ -260,15 +222,15 @@ def tracking_error_loop(
     v_ref, omega_ref = _finite("v_ref", v_ref), _finite("omega_ref", omega_ref)
     heading = _finite("heading", heading)
     kin = kinematic_model(config.kinematic)
-    ctrl = _static_controller(controller, config)
+    ctrl = static_velocity_controller(controller, config, AnalysisError)
     obs = eso_model(gains)
     plant = plant_model(config.robot)
     p = ca.DM(plant.p0)
-    ref = _reference(v_ref, omega_ref, heading)
+    ref = reference_vector(v_ref, omega_ref, heading)
 
     x, w, tau_p = ca.SX.sym("x", 9), ca.SX.sym("w", 5), ca.SX.sym("tau_p", 2)
     e, vel, z = x[0:3], x[3:5], x[5:9]
-    q = _pose_from_errors(e, ref)
+    q = pose_from_errors(e, ref)
     # without the outer loop: the velocity loop alone, constant command V_c = (v_r, omega_r)
     vc = kin.f(q, ref) if outer_loop else ca.vertcat(v_ref, omega_ref)
     dvc = kin.rate(q, vel, ref) if outer_loop else ca.DM.zeros(2)
@@ -277,14 +239,14 @@ def tracking_error_loop(
 
     def rhs(tau):
         xdot_plant = plant.f(ca.vertcat(q, vel), tau, p, w)
-        edot = _error_rate_function(kin.errors)(q, ref, xdot_plant[0:3])
+        edot = error_rate_function(kin.errors)(q, ref, xdot_plant[0:3])
         return ca.vertcat(edot, xdot_plant[3:5], zdot)
 
     f = ca.Function("tracking_error", [x, w], [rhs(tau_c)], ["x", "w"], ["xdot"])
     open_f = ca.Function(
         "tracking_error_open", [x, tau_p, w], [rhs(tau_p), tau_c], ["x", "tau_p", "w"], ["xdot", "tau_c"]
     )
-    x0, macc = _steady_state(plant, p, v_ref, omega_ref, heading)
+    x0, macc = steady_state(plant, p, v_ref, omega_ref, heading)
     return ErrorLoop(
         f=f,
         x0=x0,

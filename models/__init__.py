@@ -11,6 +11,7 @@ disturbance  time-varying disturbance profiles and the CLI specs
 eso          linear and ``fal`` extended state observer (paper Eq. 9-11), ESO design of any order
 adrc         linear ADRC around any ode(x, u, p) model
 entry        one model entry point (``--model robot|cartpole|FILE.py:FUNC``) -> ModelLoop
+robot_loop   the robot's tracking loop about its reference with the common loop protocol
 user_model   a user's model with names, ControllerSpec, the model's TOML file
 model_file   running FILE.py:FUNC (the loader of every --model option)
 operating_point  the closed loop's equilibrium from the plant's, trim
@@ -39,12 +40,13 @@ benchmark    speed benchmark of the closed-loop simulation
 
 Every public name of these modules is re-exported here and imported lazily on first use
 (so ``import dmeda_ctrl.models`` stays cheap), e.g.
-``from dmeda_ctrl.models import ClosedLoopOptions, circle_reference``.  Two factories share
-their module's name and are therefore *not* re-exported (``dmeda_ctrl.models.closed_loop``
-and ``dmeda_ctrl.models.simulate`` are the modules)::
+``from dmeda_ctrl.models import ClosedLoopOptions, circle_reference``.  Three factories share
+their module's name and are therefore *not* re-exported (``dmeda_ctrl.models.closed_loop``,
+``dmeda_ctrl.models.simulate`` and ``dmeda_ctrl.models.robot_loop`` are the modules)::
 
     from dmeda_ctrl.models.closed_loop import closed_loop
     from dmeda_ctrl.models.simulate import simulate
+    from dmeda_ctrl.models.robot_loop import robot_loop
 """
 
 from __future__ import annotations
@@ -68,7 +70,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "mechanics": ("MechanicalModel", "christoffel_matrix", "lagrange_terms", "kkt_solution"),
     "derivation": ("DerivedRobotModel", "derive_robot"),
     "adrc": ("ADRCLoop", "ADRCSimulation", "adrc_controller", "controller_gains"),
-    "entry": ("ModelLoop", "resolve_model", "model_names", "with_observer_bandwidth"),
+    "entry": ("ModelLoop", "resolve_model", "model_names", "with_observer_bandwidth", "robot_model_loop"),
+    "robot_loop": ("RobotLoop", "ROBOT_LOOP_STATES", "ROBOT_LOOP_OUTPUTS"),
     "user_model": ("NamedModel", "named_model", "ControllerSpec", "load_model_config"),
     "adrc_parts": ("ControllerAlone", "controller_alone", "plant_inputs"),
     "loop_run": ("InputDisturbance", "LoopSimulation", "simulate_loop"),

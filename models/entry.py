@@ -3,10 +3,12 @@
 :func:`resolve_model` turns what ``--model`` names into a :class:`ModelLoop`: the closed
 loop and its operating point.
 
-* ``"robot"`` (the default) is the paper's robot: the :class:`ModelLoop` carries its
-  :class:`~dmeda_ctrl.config.Config` (``--set`` changes the robot parameters by name,
-  :data:`~dmeda_ctrl.config.ROBOT_PARAMETER_LAYOUT`) and the commands run their robot
-  pipelines on it.
+* ``"robot"`` (the default) is the paper's robot: its loop is a
+  :class:`~.robot_loop.RobotLoop` (the same protocol as every other loop) about the
+  straight line v_r = 0.5 m/s with the pose frozen (:func:`robot_model_loop` for another
+  reference, the outer loop, other ESO gains); the :class:`ModelLoop` also carries the
+  robot's :class:`~dmeda_ctrl.config.Config` (``--set`` changes the robot parameters by
+  name, :data:`~dmeda_ctrl.config.ROBOT_PARAMETER_LAYOUT`) for the robot's additions.
 * Another built-in (:data:`~.builtin.BUILTIN_MODELS`) or ``FILE.py:FUNC`` whose function
   returns
 
@@ -35,7 +37,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from dmeda_ctrl.config import Config, RobotParameters, default_config
+from dmeda_ctrl.config import Config, ESOGains, RobotParameters, default_config
 from dmeda_ctrl.errors import ModelError
 from dmeda_ctrl.layout import Layout
 
@@ -43,6 +45,7 @@ from .adrc import adrc_controller
 from .builtin import BUILTIN_MODELS, BuiltinModel
 from .model_file import model_arguments, run_model_file
 from .operating_point import EQUILIBRIUM_TOL, operating_point
+from .robot_loop import robot_loop
 from .user_model import ControllerSpec, NamedModel, named_model, set_parameters
 
 __all__ = [
@@ -53,6 +56,7 @@ __all__ = [
     "EQUILIBRIUM_TOL",
     "is_loop",
     "with_observer_bandwidth",
+    "robot_model_loop",
 ]
 
 #: Attributes a closed loop returned by a model file must have.
@@ -79,17 +83,17 @@ class ModelLoop:
     name : str
         ``"robot"``, a built-in name or ``"FILE.py:FUNC"``.
     loop : object or None
-        The closed loop (:data:`LOOP_PROTOCOL`; an ADRCLoop when closed here); ``None`` for
-        the robot, whose pipelines build their own loops from :attr:`config`.
+        The closed loop (:data:`LOOP_PROTOCOL`; an ADRCLoop when closed here, a
+        :class:`~.robot_loop.RobotLoop` for the robot).
     model : NamedModel or None
         The open-loop plant when the loop was closed here.
     controller : ControllerSpec or None
         The settings it was closed with.
     x0, u0, p0 : numpy.ndarray or None
-        Operating point of the closed loop (state, loop inputs, parameters); ``None`` for
-        the robot.
+        Operating point of the closed loop (state, loop inputs, parameters).
     config : Config or None
-        The robot's configuration (robot only).
+        The robot's configuration (robot only: its gains, references and the sections that
+        are additions to the common path).
     trimmed : bool
         Whether the control input was solved for (``trim=True``).
     residual : float
@@ -114,7 +118,7 @@ class ModelLoop:
 
     @property
     def control_inputs(self) -> tuple[str, ...]:
-        """Names of the inputs the loop is cut at (one per entry of ``u_p``; none for the robot)."""
+        """Names of the inputs the loop is cut at (one per entry of ``u_p``; none without a loop)."""
         if self.loop is None:
             return ()
         names = getattr(self.loop, "control_inputs", None)
@@ -136,7 +140,7 @@ class ModelLoop:
             takes it.
         """
         if self.x0 is None or self.u0 is None or self.p0 is None:
-            raise ModelError("the robot model has no single operating point; use its config")
+            raise ModelError(f"{self.name}: the model has no loop, hence no operating point")
         return {"x": self.x0, "u": self.u0, "p": self.p0}
 
 
@@ -177,7 +181,59 @@ def _robot(parameters: Mapping[str, Any], config: Config | None, where: str) -> 
     if parameters:
         lay = set_parameters(cfg.robot.layout(), parameters, where)
         cfg = dataclasses.replace(cfg, robot=RobotParameters.from_vector(lay.defaults))
-    return ModelLoop(name="robot", config=cfg)
+    return robot_model_loop(cfg)
+
+
+def robot_model_loop(
+    config: Config | None = None,
+    *,
+    v_ref: float = 0.5,
+    omega_ref: float = 0.0,
+    heading: float = 0.0,
+    eso: ESOGains | None = None,
+    outer_loop: bool = False,
+    controller: str = "dme-da",
+) -> ModelLoop:
+    """The robot as a :class:`ModelLoop`: its :class:`~.robot_loop.RobotLoop` at the steady state.
+
+    Parameters
+    ----------
+    config : Config, optional
+        The robot's configuration (default :func:`~dmeda_ctrl.config.default_config`).
+    v_ref, omega_ref, heading : float
+        The reference the loop runs about (a straight line at 0.5 m/s by default).
+    eso : ESOGains, optional
+        Observer gains (default ``config.eso``).
+    outer_loop : bool
+        Close the kinematic loop (else the velocity loops alone, the pose frozen).
+    controller : str
+        A static velocity controller (``"dme-da"``).
+
+    Returns
+    -------
+    ModelLoop
+        ``name="robot"``, the loop, its steady state (``x0``, zero disturbance inputs
+        ``u0``, the configuration's parameters ``p0``), ``config`` and the residual
+        ``max |f(x0, u0, p0)|``.
+
+    Raises
+    ------
+    ModelError
+        A non-finite reference or a controller with internal states.
+
+    Examples
+    --------
+    >>> from dmeda_ctrl.models.entry import robot_model_loop
+    >>> ml = robot_model_loop(v_ref=0.5)
+    >>> ml.control_inputs, ml.loop.states.names[:2], ml.residual < 1e-12
+    (('tau_r', 'tau_l'), ('v', 'omega'), True)
+    """
+    cfg = config or default_config()
+    loop = robot_loop(cfg, v_ref, omega_ref, heading, eso, outer_loop=outer_loop, controller=controller)
+    residual = float(np.abs(np.asarray(loop.f(loop.x0, loop.u0, loop.p0), dtype=float)).max())
+    return ModelLoop(
+        name="robot", loop=loop, x0=loop.x0, u0=loop.u0, p0=loop.p0, config=cfg, residual=residual
+    )
 
 
 def _source(model: str) -> tuple[Any, str, BuiltinModel | None]:
@@ -274,7 +330,7 @@ def resolve_model(
     -------
     ModelLoop
         The closed loop and the operating point (state, loop inputs, parameters) it is
-        analysed at; for the robot only its configuration.
+        analysed at; for the robot also its configuration.
 
     Raises
     ------
