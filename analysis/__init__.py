@@ -5,8 +5,10 @@ Modules
 linearisation  exact CasADi linearisation of named Functions -> control.StateSpace
 error_models   tracking-error LTI models (kinematic loop; full loop with velocity dynamics + ESO)
 stability      eigenvalues, damping, time scales, Lyapunov certificate
-loops          velocity loops broken at the plant input: margins, S, T, peaks, bandwidths
-model_loop     any closed loop (``--model``) at its operating point: poles, verdict, margins
+loop_channels  one loop broken at one input: L, S, T, margins, peaks, bandwidths
+model_loop     any closed loop (``--model``, the robot's too) at its operating point: poles,
+               verdict, margins
+loops          the robot's loop analysis: the common one plus its cut coordinates, friction note
 observer       ESO gain study (closed forms + python-control), recommendation
 observer_sim   time-domain side of the study (square wave, friction limit cycle, noise)
 frequency      frequency responses and the report's figures
@@ -45,6 +47,8 @@ _EXPORTS = {
     "LoopAnalysis": "loops",
     "analyse_model_loop": "model_loop",
     "ModelLoopAnalysis": "model_loop",
+    "LoopCut": "model_loop",
+    "robot_loop_analysis": "loops",
     "analyse_observer": "observer",
     "observer_sweep": "observer",
     "recommend_bandwidth": "observer",

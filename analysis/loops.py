@@ -1,17 +1,20 @@
-"""Loop-at-a-time analysis of the velocity loops, broken at the plant input.
+"""Loop-at-a-time analysis of the robot's velocity loops, broken at the plant input.
 
-The linearised loop (:func:`~.error_models.tracking_error_loop`, cut at the plant input)
-is ẋ = A x + B τ_p, τ_c = C x: the plant is driven by τ_p, the velocity controller (with
-the ESO, which sees the *commanded* τ_c) produces τ_c; the loop closes with τ_p = τ_c.
-Breaking channel i with the other channel closed, τ_p = P_i τ_c + e_i w (P_i = I − e_i e_iᵀ),
-gives the SISO loop transfer function (negative-feedback convention)::
+The robot is analysed by the common path of every ``--model`` loop
+(:func:`~.model_loop.analyse_model_loop` on its :class:`~dmeda_ctrl.models.robot_loop.RobotLoop`,
+cut at the wheel torques): ẋ = A x + B τ_p, τ_c = C x — the plant is driven by τ_p, the
+velocity controller (with the ESO, which sees the *commanded* τ_c) produces τ_c; the loop
+closes with τ_p = τ_c.  Breaking channel i with the other channel closed gives the SISO
+loop transfer function (:func:`~.loop_channels.channel_loop`)::
 
     L_i(s) = −e_iᵀ C (sI − A − B P_i C)⁻¹ B e_i
 
-python-control's margins and bandwidth are SISO, hence one loop at a time.  Two cut
-coordinates are offered: ``"acceleration"`` (default) — the decoupled control
-accelerations a = M̄⁻¹B̄τ on the (v, ω) channels, the coordinates in which the ESO and
-the controller are designed — and ``"torque"`` — the physical wheel torques (τ_r, τ_l).
+What is the robot's own is added to that path (:func:`loop_analysis`): two cut
+coordinates — ``"acceleration"`` (default), the decoupled control accelerations
+a = M̄⁻¹B̄τ on the (v, ω) channels in which the ESO and the controller are designed, and
+``"torque"``, the physical wheel torques (τ_r, τ_l); the pose frozen on the reference
+(the velocity loops alone) or the kinematic loop closed (``outer_loop``); the note on the
+linearised yaw friction.
 
 For the DME-DA law with a linear ESO and no friction, the (v or ω) velocity loop is
 L(s) = (K_f s² + (K_f β1 + β2) s + K_f β2) / (s² (s + β1)) and the closed loop factors
@@ -21,7 +24,6 @@ cross-checks.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,28 +31,27 @@ import numpy as np
 
 from dmeda_ctrl.config import Config, ESOGains, default_config
 from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.models.entry import ModelLoop, robot_model_loop
+from dmeda_ctrl.options import require_finite
 
-from .error_models import tracking_error_loop
-from .frequency import evaluate
-from .linearisation import linearise_function
-from .stability import StabilityResult, delay_margin, finite_gain_margin, gain_margin_json, stability
+from .loop_channels import ChannelLoop, channel_loop, peak_gain, rhp_pole_count
+from .model_loop import LoopCut, ModelLoopAnalysis, analyse_model_loop
+from .stability import StabilityResult, delay_margin
 
 __all__ = [
     "ChannelLoop",
     "channel_loop",
     "LoopAnalysis",
     "loop_analysis",
+    "robot_loop_analysis",
+    "friction_notes",
     "analytic_velocity_loop",
     "peak_gain",
     "delay_margin",
     "rhp_pole_count",
 ]
 
-#: Frequencies below this [rad/s] count as static gain in the margin computation: the
-#: ESO's integral action makes L ~ K/s² at low frequency (phase → −180° as ω → 0), which
-#: would otherwise be reported as a spurious phase crossover at ω ≈ 0.
-_EPSW = 1e-3
-
+#: The cut channels of each coordinate system.
 _CHANNELS = {"acceleration": ("v", "omega"), "torque": ("tau_r", "tau_l")}
 
 
@@ -74,169 +75,6 @@ def analytic_velocity_loop(kf: float, beta1: float, beta2: float) -> Any:
     return control.tf([kf, kf * beta1 + beta2, kf * beta2], [1.0, beta1, 0.0, 0.0], name="L")
 
 
-def peak_gain(sys: Any, omega: np.ndarray) -> tuple[float, float]:
-    """Peak of |G(jω)| over the grid, refined by a local search.
-
-    Parameters
-    ----------
-    sys : control.LTI
-        A SISO system.
-    omega : ndarray
-        Frequency grid [rad/s].
-
-    Returns
-    -------
-    (float, float)
-        Peak gain and the frequency [rad/s] where it occurs.
-    """
-    from scipy.optimize import minimize_scalar
-
-    mag = np.abs(evaluate(sys, omega))
-    k = int(np.argmax(mag))
-    lo, hi = omega[max(k - 1, 0)], omega[min(k + 1, omega.size - 1)]
-    if hi > lo:
-        res = minimize_scalar(
-            lambda lw: -abs(evaluate(sys, np.array([10**lw]))[0]),
-            bounds=(math.log10(lo), math.log10(hi)),
-            method="bounded",
-            options={"xatol": 1e-10},
-        )
-        if -res.fun > mag[k]:
-            return float(-res.fun), float(10**res.x)
-    return float(mag[k]), float(omega[k])
-
-
-def _reduce(sys, tol: float = 1e-9):
-    """Remove uncontrollable/unobservable states (Kalman decomposition by SVD; no slycot).
-
-    The cut loops of decoupled channels carry the other channel's states as hidden modes;
-    they do not change L(jω) but would clutter the pole maps and the margin computation.
-    """
-    import control
-
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-    n = A.shape[0]
-    if n == 0:
-        return sys
-
-    def krylov_basis(A_, B_):
-        # orthonormal basis of span[B, AB, A²B, ...] by block Arnoldi with re-orthogonalisation:
-        # the raw Krylov matrix spreads over ‖A‖^n (1e20 here) and loses controllable directions
-        m = A_.shape[0]
-        V = np.zeros((m, 0))
-        W, ref = B_, max(float(np.linalg.norm(B_, 2)), np.finfo(float).tiny)
-        while V.shape[1] < m and W.size:
-            for _ in range(2):
-                W = W - V @ (V.T @ W)
-            U, s, _ = np.linalg.svd(W, full_matrices=False)
-            block = U[:, s > tol * ref]
-            if block.shape[1] == 0:
-                break
-            V = np.hstack([V, block])
-            W, ref = A_ @ block, max(float(np.linalg.norm(A_, 2)), np.finfo(float).tiny)
-        return V[:, :m]
-
-    Vc = krylov_basis(A, B)  # controllable subspace
-    Ac, Bc, Cc = Vc.T @ A @ Vc, Vc.T @ B, C @ Vc
-    Vo = krylov_basis(Ac.T, Cc.T)  # observable part of it
-    Ar, Br, Cr = Vo.T @ Ac @ Vo, Vo.T @ Bc, Cc @ Vo
-    return control.ss(Ar, Br, Cr, D, inputs=sys.input_labels, outputs=sys.output_labels, name=sys.name)
-
-
-def _crossing_bandwidth(sys, omega: np.ndarray, level: float, rising: bool) -> float:
-    mag = np.abs(evaluate(sys, omega))
-    idx = np.nonzero(mag >= level)[0] if rising else np.nonzero(mag < level)[0]
-    if idx.size == 0 or idx[0] == 0:
-        return math.nan
-    k = idx[0]
-    lm0, lm1 = math.log(mag[k - 1]), math.log(mag[k])
-    lw0, lw1 = math.log(omega[k - 1]), math.log(omega[k])
-    frac = (math.log(level) - lm0) / (lm1 - lm0) if lm1 != lm0 else 0.0
-    return float(math.exp(lw0 + frac * (lw1 - lw0)))
-
-
-@dataclass(frozen=True)
-class ChannelLoop:
-    """One broken loop: L, margins, sensitivity peaks and bandwidths.
-
-    Attributes
-    ----------
-    channel : str
-        ``"v"``/``"omega"`` (acceleration cut) or ``"tau_r"``/``"tau_l"`` (torque cut).
-    L, S, T : control.StateSpace
-        Loop transfer function, sensitivity 1/(1+L), complementary sensitivity L/(1+L).
-    gain_margin : float
-        Gain margin (factor; inf if the phase never crosses −180° above 1e-3 rad/s or the
-        margin exceeds :data:`~.stability.GAIN_MARGIN_INFINITE`; ``null`` in JSON). A
-        value below 1 is a gain-*reduction* margin (conditionally stable loop: lowering
-        the gain by that factor destabilises it).
-    phase_margin_deg : float
-        Phase margin [deg].
-    stability_margin : float
-        Minimum distance of L(jω) to −1, computed as 1/Ms.
-    gain_crossover_rad_s, phase_crossover_rad_s : float
-        Crossover frequencies (NaN if absent).
-    delay_margin_s : float
-        Extra pure delay the loop tolerates [s].
-    Ms, Mt : float
-        Peaks of |S| and |T|; ``Ms_frequency``, ``Mt_frequency`` where they occur.
-    sensitivity_bandwidth_rad_s : float
-        First frequency where |S| reaches 1/√2 from below (disturbance attenuation band).
-    bandwidth_rad_s : float
-        −3 dB bandwidth of T (``control.bandwidth``).
-    open_loop_rhp_poles : int, default 0
-        Poles of L in the open right half plane (:func:`rhp_pole_count`: a multiple pole
-        at 0 split by rounding is not counted). When > 0 the closed loop is stable only
-        with that many counter-clockwise encirclements of −1, and a negative phase margin
-        does not mean instability (read the margins with the Nyquist plot).
-    """
-
-    channel: str
-    L: Any
-    S: Any
-    T: Any
-    gain_margin: float
-    phase_margin_deg: float
-    stability_margin: float
-    gain_crossover_rad_s: float
-    phase_crossover_rad_s: float
-    delay_margin_s: float
-    Ms: float
-    Ms_frequency: float
-    Mt: float
-    Mt_frequency: float
-    sensitivity_bandwidth_rad_s: float
-    bandwidth_rad_s: float
-    open_loop_rhp_poles: int = 0
-
-    def to_dict(self) -> dict[str, Any]:
-        """Numbers of this loop (no transfer functions).
-
-        Returns
-        -------
-        dict
-            The margins, peaks and bandwidths (JSON-ready).
-        """
-        gm = self.gain_margin
-        return {
-            "channel": self.channel,
-            "gain_margin": gain_margin_json(gm),
-            "gain_margin_db": 20 * math.log10(gm) if np.isfinite(gm) and gm > 0 else None,
-            "phase_margin_deg": self.phase_margin_deg,
-            "stability_margin": self.stability_margin,
-            "gain_crossover_rad_s": self.gain_crossover_rad_s,
-            "phase_crossover_rad_s": self.phase_crossover_rad_s,
-            "delay_margin_s": self.delay_margin_s,
-            "Ms": self.Ms,
-            "Ms_frequency_rad_s": self.Ms_frequency,
-            "Mt": self.Mt,
-            "Mt_frequency_rad_s": self.Mt_frequency,
-            "sensitivity_bandwidth_rad_s": self.sensitivity_bandwidth_rad_s,
-            "bandwidth_rad_s": self.bandwidth_rad_s,
-            "open_loop_rhp_poles": self.open_loop_rhp_poles,
-        }
-
-
 @dataclass(frozen=True)
 class LoopAnalysis:
     """Loop-at-a-time analysis of the (velocity or full tracking) loop.
@@ -255,6 +93,10 @@ class LoopAnalysis:
         Observer gains used.
     v_ref, omega_ref : float
         Operating point.
+    notes : tuple of str
+        The robot's remarks (the linearised friction).
+    common : ModelLoopAnalysis or None, default None
+        The common analysis it extends (:func:`~.model_loop.analyse_model_loop`).
     """
 
     channels: tuple[ChannelLoop, ...]
@@ -265,6 +107,7 @@ class LoopAnalysis:
     v_ref: float
     omega_ref: float
     notes: tuple[str, ...] = field(default_factory=tuple)
+    common: ModelLoopAnalysis | None = None
 
     @property
     def stable(self) -> bool:
@@ -314,120 +157,6 @@ class LoopAnalysis:
             "channels": {c.channel: c.to_dict() for c in self.channels},
             "notes": list(self.notes),
         }
-
-
-def rhp_pole_count(A: Any, axis_tol: float = 1e-6) -> int:
-    """Number of eigenvalues of *A* in the open right half plane, robust to rounding.
-
-    Two rules decide what lies *on* the imaginary axis (marginal, not RHP):
-
-    * A k-fold eigenvalue at 0 (the double integrator of the ESO loop, a triple one when
-      the kinematic loop is closed) is computed as k values of modulus ≈ ε^(1/k)·‖A‖ around
-      0 — one of them may land at +1e-6 — while their mean stays at the rounding level.
-      The largest group of the k eigenvalues nearest 0 whose modulus is within
-      10·ε^(1/k)·‖A‖ and whose mean is within 100·n·ε·‖A‖ of 0 is on the axis.
-    * Any eigenvalue with |Re λ| <= max(*axis_tol* · max|λ|, 100·n·ε·‖A‖) is on the axis:
-      relative to the fastest mode its growth or decay is below what the linearisation can
-      resolve (with the default 1e-6 and poles up to 300 rad/s: time constants beyond an
-      hour), and the second term is the rounding level of the eigensolver.
-
-    Parameters
-    ----------
-    A : array_like
-        Square state matrix (of the loop transfer function L).
-    axis_tol : float
-        Relative real-part tolerance of the second rule.
-
-    Returns
-    -------
-    int
-        The unstable open-loop poles (the Nyquist criterion's P).
-    """
-    A = np.atleast_2d(np.asarray(A, dtype=float))
-    n = A.shape[0]
-    if A.size == 0:
-        return 0
-    eps = float(np.finfo(float).eps)
-    scale = max(float(np.linalg.norm(A, 2)), float(np.finfo(float).tiny))
-    ev = np.linalg.eigvals(A)
-    order = np.argsort(np.abs(ev))
-    on_axis = np.abs(ev.real) <= max(100.0 * n * eps * scale, axis_tol * float(np.abs(ev).max()))
-    for k in range(n, 0, -1):
-        group = ev[order[:k]]
-        if (
-            np.abs(group).max() <= 10.0 * eps ** (1.0 / k) * scale
-            and abs(group.mean()) <= 100.0 * n * eps * scale
-        ):
-            on_axis[order[:k]] = True
-            break
-    return int(np.sum((ev.real > 0) & ~on_axis))
-
-
-def channel_loop(name: str, A: Any, B: Any, C: Any, i: int, omega: np.ndarray) -> ChannelLoop:
-    """Break channel *i* of the loop ``ẋ = A x + B u_p``, ``u_c = C x`` (the others closed).
-
-    Parameters
-    ----------
-    name : str
-        Name of the channel.
-    A, B, C : array_like
-        The loop cut at its inputs: the loop closes with ``u_p = u_c``.
-    i : int
-        The channel broken.
-    omega : ndarray
-        Frequency grid of the peaks [rad/s].
-
-    Returns
-    -------
-    ChannelLoop
-        ``L_i = −e_iᵀ C (sI − A − B P_i C)⁻¹ B e_i`` (minimal realisation) and its numbers.
-    """
-    import control
-
-    n = B.shape[1]
-    e = np.zeros((n, 1))
-    e[i, 0] = 1.0
-    P = np.eye(n) - e @ e.T
-    L = control.ss(
-        A + B @ P @ C,
-        B @ e,
-        -(e.T @ C),
-        np.zeros((1, 1)),
-        inputs=[f"w_{name}"],
-        outputs=[f"L_{name}"],
-        name=f"L_{name}",
-    )
-    L = _reduce(L)
-    S = control.feedback(control.ss([], [], [], [[1.0]]), L)
-    T = control.feedback(L, 1)
-    gm, pm, _sm, wpc, wgc, _ = control.stability_margins(L, epsw=_EPSW)
-    if math.isinf(finite_gain_margin(gm)):
-        wpc = math.nan  # no genuine phase crossover
-    ms, wms = peak_gain(S, omega)
-    mt, wmt = peak_gain(T, omega)
-    try:
-        bw = float(control.bandwidth(T))
-    except (ValueError, control.ControlMIMONotImplemented):  # pragma: no cover - defensive
-        bw = math.nan
-    return ChannelLoop(
-        channel=name,
-        L=L,
-        S=S,
-        T=T,
-        gain_margin=finite_gain_margin(gm),
-        phase_margin_deg=float(pm),
-        stability_margin=1.0 / ms,
-        gain_crossover_rad_s=float(wgc),
-        phase_crossover_rad_s=float(wpc),
-        delay_margin_s=delay_margin(L),
-        Ms=ms,
-        Ms_frequency=wms,
-        Mt=mt,
-        Mt_frequency=wmt,
-        sensitivity_bandwidth_rad_s=_crossing_bandwidth(S, omega, 1 / math.sqrt(2), True),
-        bandwidth_rad_s=bw,
-        open_loop_rhp_poles=rhp_pole_count(L.A),
-    )
 
 
 def loop_analysis(
@@ -480,50 +209,98 @@ def loop_analysis(
     >>> print(f"PM {v.phase_margin_deg:.0f} deg, Ms {v.Ms:.2f}")
     PM 80 deg, Ms 1.00
     """
+    for name, value in (("v_ref", v_ref), ("omega_ref", omega_ref), ("heading", heading)):
+        require_finite(name, value, AnalysisError)
+    _check_coordinates(coordinates)
+    config = config or default_config()
+    ml = robot_model_loop(
+        config, v_ref=v_ref, omega_ref=omega_ref, heading=heading, eso=eso, outer_loop=outer_loop
+    )
+    return robot_loop_analysis(ml, coordinates, omega)
+
+
+def _check_coordinates(coordinates: str) -> None:
     if coordinates not in _CHANNELS:
         raise AnalysisError(f"coordinates must be one of {sorted(_CHANNELS)}, got {coordinates!r}")
-    config = config or default_config()
-    gains = eso or config.eso
-    loop = tracking_error_loop(config, v_ref, omega_ref, heading, gains, outer_loop=outer_loop)
-    lin = linearise_function(
-        loop.open_f,
-        {"x": loop.x0, "tau_p": np.zeros(2), "w": np.zeros(5)},
-        states="x",
-        inputs=("tau_p",),
-        outputs="tau_c",
-        state_names=loop.state_names,
+
+
+def friction_notes(config: Config, omega_ref: float) -> tuple[str, ...]:
+    """The note on the linearised yaw friction at ω_r (none above its smoothing scale).
+
+    Parameters
+    ----------
+    config : Config
+        The robot (friction level and smoothing scale v_s).
+    omega_ref : float
+        The reference yaw rate [rad/s].
+
+    Returns
+    -------
+    tuple of str
+        At |ω_r| < v_s the tanh friction linearises to a viscous term F_θ/(I v_s): the
+        margins hold only that close to ω_r.
+    """
+    fr, vs = config.robot.friction[2], config.robot.friction_smoothing
+    if not (fr > 0 and abs(omega_ref) < vs):
+        return ()
+    return (
+        f"at omega = {omega_ref:g} the smoothed yaw friction linearises to a viscous term "
+        f"F_theta/(I v_s) = {fr / (config.robot.inertia * vs):.4g} 1/s "
+        f"(valid only for |omega| < v_s = {vs:g} rad/s)",
     )
-    A, B, C = np.array(lin.A), np.array(lin.B), np.array(lin.C)
-    if np.abs(lin.D).max(initial=0.0) > 0:
-        raise AnalysisError("controller output depends directly on the plant input; cannot cut there")
-    keep = np.arange(9) if outer_loop else np.arange(3, 9)  # pose frozen: drop the error states
-    A, B, C = A[np.ix_(keep, keep)], B[keep, :], C[:, keep]
+
+
+def robot_loop_analysis(
+    ml: ModelLoop, coordinates: str = "acceleration", omega: np.ndarray | None = None
+) -> LoopAnalysis:
+    """The common loop analysis of the robot's loop plus the robot's additions.
+
+    :func:`~.model_loop.analyse_model_loop` on ``ml`` (its
+    :class:`~dmeda_ctrl.models.robot_loop.RobotLoop`, cut at the wheel torques) with the
+    robot's reading of the cut: the channels ``v``/``omega`` at the decoupled control
+    accelerations a = M̄⁻¹B̄τ (``coordinates="acceleration"``) or ``tau_r``/``tau_l``; the
+    closed loop of that cut; the friction note.
+
+    Parameters
+    ----------
+    ml : ModelLoop
+        The robot (:func:`~dmeda_ctrl.models.entry.robot_model_loop`, or
+        ``resolve_model("robot")``).
+    coordinates : {"acceleration", "torque"}
+        Where to cut.
+    omega : array, optional
+        Frequency grid [rad/s] of the peaks (default ``np.logspace(-3, 5, 3000)``).
+
+    Returns
+    -------
+    LoopAnalysis
+        The robot's result; :attr:`LoopAnalysis.common` holds the common one (named A, B,
+        C, D of the loop, the verdict's reason, the operating point).
+
+    Raises
+    ------
+    AnalysisError
+        Not the robot's loop, unknown coordinates, or an acceleration cut of a loop
+        without an input matrix.
+    """
+    _check_coordinates(coordinates)
+    loop = ml.loop
+    if not ml.is_robot or loop is None or ml.config is None:
+        raise AnalysisError(f"{ml.name}: not the robot's loop (use analyse_model_loop)")
+    matrix = None
     if coordinates == "acceleration":
-        M = loop.input_matrix
-        if M is None:
+        matrix = getattr(loop, "input_matrix", None)
+        if matrix is None:
             raise AnalysisError("the loop has no input matrix: cut it in torque coordinates")
-        B = B @ np.linalg.inv(M)
-        C = M @ C
-    omega = np.logspace(-3, 5, 3000) if omega is None else np.asarray(omega, dtype=float)
-    chans = tuple(channel_loop(name, A, B, C, i, omega) for i, name in enumerate(_CHANNELS[coordinates]))
-    closed = stability(A + B @ C)
-    names = tuple(loop.state_names[k] for k in keep)
-    closed = StabilityResult(**{**closed.__dict__, "state_names": names})
-    notes = []
-    fr = config.robot.friction[2]
-    if fr > 0 and abs(omega_ref) < config.robot.friction_smoothing:
-        notes.append(
-            f"at omega = {omega_ref:g} the smoothed yaw friction linearises to a viscous term "
-            f"F_theta/(I v_s) = {fr / (config.robot.inertia * config.robot.friction_smoothing):.4g} 1/s "
-            f"(valid only for |omega| < v_s = {config.robot.friction_smoothing:g} rad/s)"
-        )
+    common = analyse_model_loop(ml, omega, cut=LoopCut(_CHANNELS[coordinates], matrix))
     return LoopAnalysis(
-        channels=chans,
-        closed_loop=closed,
+        channels=common.channels,
+        closed_loop=common.closed_loop,
         coordinates=coordinates,
-        outer_loop=outer_loop,
-        eso=gains,
-        v_ref=float(v_ref),
-        omega_ref=float(omega_ref),
-        notes=tuple(notes),
+        outer_loop=loop.outer_loop,
+        eso=loop.eso,
+        v_ref=loop.v_ref,
+        omega_ref=loop.omega_ref,
+        notes=friction_notes(ml.config, loop.omega_ref),
+        common=common,
     )

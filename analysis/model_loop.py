@@ -10,8 +10,13 @@ with ``f``, ``cut``, ``outputs`` and layouts, at an equilibrium) and computes
   eigenvector lives on — an uncontrolled integrator reads
   ``marginally stable: pole 0 from theta (not fed back)``;
 * per control input, the loop broken there with the other inputs closed
-  (:func:`~.loops.channel_loop` on the linearised ``cut``): gain, phase and delay
+  (:func:`~.loop_channels.channel_loop` on the linearised ``cut``): gain, phase and delay
   margins, crossovers, Ms, Mt and bandwidths.
+
+A built-in model may read its cut in other coordinates (:class:`LoopCut`): the robot
+(:func:`~.loops.loop_analysis`) cuts its velocity loops at the decoupled control
+accelerations a = M τ, names the channels ``v``/``omega`` and takes the closed loop as the
+cut loop closed again, A + B C — the same code path with these additions.
 """
 
 from __future__ import annotations
@@ -20,16 +25,46 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.models.entry import ModelLoop
 
 from .linearisation import LinearisationResult, linearise_function
-from .loops import ChannelLoop, channel_loop
+from .loop_channels import ChannelLoop, channel_loop
 from .stability import StabilityResult, stability, stability_reason
 
-__all__ = ["ModelLoopAnalysis", "analyse_model_loop", "stability_reason", "loop_linearisation"]
+__all__ = [
+    "ModelLoopAnalysis",
+    "LoopCut",
+    "analyse_model_loop",
+    "stability_reason",
+    "loop_linearisation",
+    "cut_matrices",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class LoopCut:
+    """How a model reads the cut of its loop (the additions of a built-in model).
+
+    Without one, the channels are the loop's control inputs and the closed loop is the
+    linearisation of ``f``.  With one, the margins are those of the cut in the coordinates
+    ``a = M u_p`` and the closed loop reported is the cut loop closed again, ``A + B C``
+    in these coordinates: the poles and the channel loops come from one matrix triple.
+
+    Attributes
+    ----------
+    channels : tuple of str
+        Names of the cut channels (one per entry of ``u_p``).
+    input_matrix : numpy.ndarray, optional
+        ``M`` (square, invertible): cut at ``a = M u_p``, i.e. ``B → B M⁻¹``, ``C → M C``
+        (the robot's decoupled control accelerations, ``M = M̄⁻¹B̄``); ``None``: at ``u_p``.
+    """
+
+    channels: tuple[str, ...]
+    input_matrix: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -129,17 +164,49 @@ def loop_linearisation(ml: ModelLoop) -> LinearisationResult:
     )
 
 
-def _cut(ml: ModelLoop) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _with_parameters(cut: ca.Function, p: np.ndarray) -> ca.Function:
+    """*cut* with its parameters bound to *p* before it is differentiated (SX Functions).
+
+    The constant subexpressions are folded as in a loop built at these parameters, so the
+    Jacobians are bitwise those of such a loop (the robot's published margins are computed
+    so; a different rounding of one entry moves its ill-conditioned margins by 1e-9).
+    """
+    if not cut.is_a("SXFunction"):
+        return cut
+    names = list(cut.name_in())
+    syms = [ca.SX.sym(names[i], cut.sparsity_in(i)) for i in range(3)]
+    return ca.Function(cut.name(), syms, list(cut(*syms, ca.DM(p))), names[:3], list(cut.name_out()))
+
+
+def cut_matrices(ml: ModelLoop) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The loop of *ml* cut at its control inputs: ``ẋ = A x + B u_p``, ``u_c = C x``.
+
+    Linearised at the operating point with the break carrying the operating command
+    ``u_c0`` (the plant is linearised where the loop runs, not at ``u_p = 0``).
+
+    Parameters
+    ----------
+    ml : ModelLoop
+        A resolved model with its loop.
+
+    Returns
+    -------
+    (ndarray, ndarray, ndarray)
+        A, B, C; the loop closes with ``u_p = u_c``.
+
+    Raises
+    ------
+    AnalysisError
+        The controller output depends directly on the cut input (``D ≠ 0``).
+    """
     loop = ml.loop
     n = loop.cut.numel_in(1)
     names = list(loop.cut.name_in())
-    # the break carries the operating command u_c0 (u_c does not depend on u_p: checked below),
-    # so the plant is linearised where the loop runs, not at u = 0
+    # u_c does not depend on u_p (checked below), so any u_p gives the operating command
     u_c0 = np.asarray(loop.cut(ml.x0, np.zeros(n), ml.u0, ml.p0)[1], dtype=float).ravel()
-    point = {names[0]: ml.x0, names[1]: u_c0, names[2]: ml.u0, names[3]: ml.p0}
     lin = linearise_function(
-        loop.cut,
-        point,
+        _with_parameters(loop.cut, ml.p0),
+        {names[0]: ml.x0, names[1]: u_c0, names[2]: ml.u0},
         states=names[0],
         inputs=(names[1],),
         outputs=loop.cut.name_out(1),
@@ -150,15 +217,38 @@ def _cut(ml: ModelLoop) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(lin.A), np.array(lin.B), np.array(lin.C)
 
 
-def analyse_model_loop(ml: ModelLoop, omega: np.ndarray | None = None) -> ModelLoopAnalysis:
+def _read_cut(
+    ml: ModelLoop, cut: LoopCut, A: np.ndarray, B: np.ndarray, C: np.ndarray
+) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, StabilityResult, str]:
+    """(channels, B, C in the cut's coordinates, closed loop A + B C and its reason)."""
+    channels = tuple(cut.channels)
+    if len(channels) != B.shape[1]:
+        raise AnalysisError(f"the cut has {B.shape[1]} channel(s), {len(channels)} names given")
+    if cut.input_matrix is not None:
+        M = np.asarray(cut.input_matrix, dtype=float)
+        if M.shape != (B.shape[1],) * 2:
+            raise AnalysisError(f"the input matrix must be {B.shape[1]}x{B.shape[1]}, is {M.shape}")
+        B, C = B @ np.linalg.inv(M), M @ C
+    A_cl = A + B @ C
+    closed = StabilityResult(**{**stability(A_cl).__dict__, "state_names": tuple(ml.loop.states.names)})
+    return channels, B, C, closed, stability_reason(A_cl, closed)
+
+
+def analyse_model_loop(
+    ml: ModelLoop, omega: np.ndarray | None = None, *, cut: LoopCut | None = None
+) -> ModelLoopAnalysis:
     """Linearisation, poles, verdict with its reason and loop-at-a-time margins of *ml*.
 
     Parameters
     ----------
     ml : ModelLoop
-        A resolved model (:func:`~dmeda_ctrl.models.entry.resolve_model`), not the robot.
+        A resolved model (:func:`~dmeda_ctrl.models.entry.resolve_model`), the robot's
+        included.
     omega : ndarray, optional
         Frequency grid of the peaks [rad/s] (default ``np.logspace(-3, 5, 3000)``).
+    cut : LoopCut, optional
+        The model's own reading of the cut (channel names, coordinates; the closed loop
+        from the cut): the robot's :func:`~.loops.loop_analysis` passes it.
 
     Returns
     -------
@@ -168,17 +258,20 @@ def analyse_model_loop(ml: ModelLoop, omega: np.ndarray | None = None) -> ModelL
     Raises
     ------
     AnalysisError
-        The robot (use :func:`~.loops.loop_analysis`), or a loop whose controller output
-        depends directly on the cut input.
+        A model without a loop, a loop whose controller output depends directly on the cut
+        input, or a *cut* whose channels or input matrix do not fit the cut.
     """
-    if ml.is_robot or ml.loop is None:
-        raise AnalysisError("the robot's loops are analysed by dmeda_ctrl.analysis.loops.loop_analysis")
+    if ml.loop is None:
+        raise AnalysisError(f"{ml.name}: no closed loop to analyse")
     lin = loop_linearisation(ml)
-    closed = stability(lin)
-    reason = stability_reason(lin.A, closed)
-    A, B, C = _cut(ml)
+    A, B, C = cut_matrices(ml)
+    if cut is None:
+        channels, closed = ml.control_inputs, stability(lin)
+        reason = stability_reason(lin.A, closed)
+    else:
+        channels, B, C, closed, reason = _read_cut(ml, cut, A, B, C)
     grid = np.logspace(-3, 5, 3000) if omega is None else np.asarray(omega, dtype=float)
-    chans = tuple(channel_loop(name, A, B, C, i, grid) for i, name in enumerate(ml.control_inputs))
+    chans = tuple(channel_loop(name, A, B, C, i, grid) for i, name in enumerate(channels))
     notes = tuple(
         f"L_{c.channel} has {c.open_loop_rhp_poles} open-loop RHP pole(s): read PM/GM with the Nyquist plot"
         for c in chans

@@ -43,7 +43,7 @@ import numpy as np
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.models.entry import ModelLoop
 
-from .loops import ChannelLoop, _crossing_bandwidth, _reduce, peak_gain, rhp_pole_count
+from .loop_channels import ChannelLoop, _crossing_bandwidth, _reduce, peak_gain, rhp_pole_count
 from .sampled_margins import discrete_margins, w_plane, zoh_matrices
 
 __all__ = [

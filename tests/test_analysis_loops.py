@@ -11,14 +11,19 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+import dmeda_ctrl.analysis.loop_channels as loop_channels
 import dmeda_ctrl.analysis.loops as loops
-from dmeda_ctrl.analysis.loops import analytic_velocity_loop, loop_analysis, peak_gain, rhp_pole_count
+import dmeda_ctrl.analysis.model_loop as model_loop
+from dmeda_ctrl.analysis.linearisation import finite_difference_jacobians
+from dmeda_ctrl.analysis.loops import analytic_velocity_loop, loop_analysis
+from dmeda_ctrl.analysis.stability import GAIN_MARGIN_INFINITE, MARGIN_EPSW
 from dmeda_ctrl.cli import build_parser
 from dmeda_ctrl.config import (
     ESOGains,
     default_config,
 )
 from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.models.entry import resolve_model, robot_model_loop
 
 
 def _frictionless():
@@ -169,33 +174,6 @@ def test_split_double_integrator_is_not_an_rhp_pole():
         assert control.nyquist_response(exact).count == 0
 
 
-@pytest.mark.parametrize("kf, beta1, beta2", [(100.0, 160.0, 110.0), (100.0, 40.0, 400.0), (3.0, 2e3, 1e6)])
-def test_rhp_count_of_the_closed_form_loop(kf, beta1, beta2):
-    """L(s) = (...)/(s² (s + β1)): no RHP pole, whatever the realisation rounding does."""
-    sys = control.ss(analytic_velocity_loop(kf, beta1, beta2))
-    assert rhp_pole_count(sys.A) == 0
-    assert rhp_pole_count(np.diag([-1.0, 0.0, 0.0])) == 0
-
-
-def test_rhp_count_keeps_genuine_rhp_poles():
-    rng = np.random.default_rng(0)
-    V = rng.normal(size=(4, 4)) + 4 * np.eye(4)
-    for eig, expected in (
-        ([0.0, 0.0, -80.0, 1e-3], 1),  # a slow real RHP pole beside an exact double integrator
-        ([1.0, -1.0, -5.0, -6.0], 1),  # symmetric pair ±1: the mean is 0 but the modulus is not small
-        ([1e-7, -80.0, -90.0, -100.0], 0),  # growth 1e9 times slower than the fastest mode: marginal
-        ([1e-3, -80.0, -90.0, -100.0], 1),
-        ([2.0, 3.0, -1.0, -1.0], 2),
-        ([-1.0, -2.0, -3.0, -4.0], 0),
-    ):
-        A = V @ np.diag(eig) @ np.linalg.inv(V)
-        assert rhp_pole_count(A) == expected, eig
-    jordan = V @ (np.diag([0.0, 0.0, -80.0, -90.0]) + np.diag([1.0, 0.0, 0.0], 1)) @ np.linalg.inv(V)
-    assert np.linalg.eigvals(jordan).real.max() > 1e-12  # split by rounding
-    assert rhp_pole_count(jordan) == 0
-    assert rhp_pole_count(np.zeros((0, 0))) == 0 and rhp_pole_count(np.zeros((3, 3))) == 0
-
-
 @pytest.mark.parametrize("outer", [False, True])
 @pytest.mark.parametrize("coordinates", ["acceleration", "torque"])
 @pytest.mark.parametrize("eso", [None, ESOGains.paper()], ids=["recommended", "paper"])
@@ -206,10 +184,8 @@ def test_reduced_loop_equals_the_full_realisation(monkeypatch, outer, coordinate
     1e-9 for ω >= 1 rad/s (below, |L| ~ 1/ω³ amplifies rounding of both realisations), and
     every pole of the reduced L within 1e-3·max(1, |p|) of a pole of the full realisation.
     """
-    import dmeda_ctrl.analysis.loops as loops
-
     reduced = loop_analysis(eso=eso, outer_loop=outer, coordinates=coordinates)
-    monkeypatch.setattr(loops, "_reduce", lambda sys, tol=1e-9: sys)
+    monkeypatch.setattr(loop_channels, "_reduce", lambda sys, tol=1e-9: sys)
     full = loop_analysis(eso=eso, outer_loop=outer, coordinates=coordinates)
     w = np.logspace(0, 4, 30)
     for r, f in zip(reduced.channels, full.channels):
@@ -230,95 +206,15 @@ def test_reduced_loop_equals_the_full_realisation(monkeypatch, outer, coordinate
 # CLI's own defaults, and the guards of :func:`loop_analysis` on doctored loops.
 
 
-ZETA, WN = 0.1, 3.0
-
-
-#: Resonance of wn²/(s² + 2ζ wn s + wn²): Mr = 1/(2ζ√(1−ζ²)) at wr = wn √(1−2ζ²).
-MR = 1.0 / (2.0 * ZETA * math.sqrt(1.0 - ZETA**2))
-
-
-WR = WN * math.sqrt(1.0 - 2.0 * ZETA**2)
-
-
-def _resonance():
-    return control.tf([WN**2], [1.0, 2.0 * ZETA * WN, WN**2])
-
-
 @pytest.fixture(scope="module")
 def default_loops():
     return loop_analysis()
 
 
 # --------------------------------------------------------------------------- peak_gain
-def test_peak_gain_refines_a_coarse_grid_to_the_resonance():
-    """25 points over three decades (grid max ~3 % off): the refined peak is Mr to 1e-9 and
-    its frequency wr to 1e-5 (the peak is flat: the frequency is the sensitive part).
-
-    Written against a mutation-run survivor of analysis/loops.py.
-    """
-    grid = np.logspace(-1, 2, 25)
-    assert np.abs(_resonance()(1j * grid)).max() < 0.99 * MR  # the grid alone is not enough
-    mr, wr = peak_gain(_resonance(), grid)
-    assert mr == pytest.approx(MR, rel=1e-9)
-    assert wr == pytest.approx(WR, rel=1e-5)
-
-
-@pytest.mark.parametrize(
-    "grid",
-    [
-        [WR * 0.999, WR * 1.0005, WR * 1.2, WR * 2.0],  # grid max at index 1, peak left of it
-        [WR * 0.5, WR * 0.8, WR * 0.999, WR * 1.0005],  # grid max at the last point, peak left of it
-        [WR * 0.5, WR * 0.9995, WR * 1.001, WR * 2.0],  # grid max at index 1, peak left of it, wide
-    ],
-    ids=["second", "last", "interior"],
-)
-def test_peak_gain_searches_both_neighbours_of_the_grid_maximum(grid):
-    """The peak lies between the grid maximum and its left neighbour: the search must cover
-    both neighbouring intervals (Mr to 1e-9, wr to 1e-5).
-
-    Written against a mutation-run survivor of analysis/loops.py.
-    """
-    grid = np.asarray(grid)
-    mag = np.abs(_resonance()(1j * grid))
-    assert mag.max() < MR * (1 - 1e-8)
-    mr, wr = peak_gain(_resonance(), grid)
-    assert mr == pytest.approx(MR, rel=1e-9)
-    assert wr == pytest.approx(WR, rel=1e-5)
-
-
-def test_peak_gain_of_a_monotone_response_is_the_grid_end():
-    """|1/(s+1)| falls, |s/(s+1)| rises: the peak is the first / last grid point exactly.
-
-    Written against a mutation-run survivor of analysis/loops.py.
-    """
-    grid = np.array([0.5, 1.0, 2.0, 4.0])
-    low, high = control.tf([1.0], [1.0, 1.0]), control.tf([1.0, 0.0], [1.0, 1.0])
-    assert peak_gain(low, grid) == pytest.approx((1 / math.sqrt(1.25), 0.5), rel=1e-12)
-    assert peak_gain(high, grid) == pytest.approx((4.0 / math.sqrt(17.0), 4.0), rel=1e-12)
 
 
 # --------------------------------------------------------------------------- crossing
-@pytest.mark.parametrize("level", [1 / math.sqrt(2), 0.3, 2.0])
-def test_crossing_interpolates_exactly_on_power_laws(level):
-    """|jω| = ω and |k/(jω)| = k/ω are straight lines in log-log: the log-log interpolation
-    between grid points must give the crossing exactly (1e-12), rising and falling.
-
-    Written against a mutation-run survivor of analysis/loops.py.
-    """
-    grid = np.logspace(-2, 2, 9)  # no grid point on any of the crossings
-    rising = control.tf([1.0, 0.0], [1.0])
-    falling = control.tf([1.5], [1.0, 0.0])
-    assert loops._crossing_bandwidth(rising, grid, level, True) == pytest.approx(level, rel=1e-12)
-    assert loops._crossing_bandwidth(falling, grid, level, False) == pytest.approx(1.5 / level, rel=1e-12)
-
-
-def test_crossing_absent_or_at_the_first_point_is_nan():
-    """Written against a mutation-run survivor of analysis/loops.py."""
-    grid = np.logspace(0, 2, 5)
-    rising = control.tf([1.0, 0.0], [1.0])
-    assert math.isnan(loops._crossing_bandwidth(rising, grid, 0.5, True))  # already above at grid[0]
-    assert math.isnan(loops._crossing_bandwidth(rising, grid, 500.0, True))  # never reached
-    assert math.isnan(loops._crossing_bandwidth(rising, grid, 500.0, False))  # below from grid[0]
 
 
 # --------------------------------------------------------------------------- JSON forms
@@ -432,18 +328,19 @@ def test_yaw_friction_note_names_the_viscous_term():
 
 def test_direct_feedthrough_cannot_be_cut(monkeypatch):
     """A controller output that depends directly on the plant input (D ≠ 0) has no loop to
-    cut at the plant input: AnalysisError, not margins of a wrong loop.
+    cut at the plant input: AnalysisError, not margins of a wrong loop (the check of the
+    common path, :func:`~dmeda_ctrl.analysis.model_loop.cut_matrices`).
 
     Written against a mutation-run survivor of analysis/loops.py.
     """
-    real = loops.linearise_function
+    real = model_loop.linearise_function
 
     def with_feedthrough(*args, **kwargs):
         lin = real(*args, **kwargs)
         return dataclasses.replace(lin, D=np.asarray(lin.D) + 1e-3)
 
-    monkeypatch.setattr(loops, "linearise_function", with_feedthrough)
-    with pytest.raises(AnalysisError, match="depends directly on the plant input"):
+    monkeypatch.setattr(model_loop, "linearise_function", with_feedthrough)
+    with pytest.raises(AnalysisError, match="depends directly on the cut input"):
         loop_analysis()
 
 
@@ -452,10 +349,13 @@ def test_acceleration_cut_needs_the_input_matrix(monkeypatch):
 
     Written against a mutation-run survivor of analysis/loops.py.
     """
-    real = loops.tracking_error_loop
-    monkeypatch.setattr(
-        loops, "tracking_error_loop", lambda *a, **k: dataclasses.replace(real(*a, **k), input_matrix=None)
-    )
+    real = loops.robot_model_loop
+
+    def without_matrix(*args, **kwargs):
+        ml = real(*args, **kwargs)
+        return dataclasses.replace(ml, loop=dataclasses.replace(ml.loop, input_matrix=None))
+
+    monkeypatch.setattr(loops, "robot_model_loop", without_matrix)
     with pytest.raises(AnalysisError, match="torque coordinates"):
         loop_analysis()
     assert loop_analysis(coordinates="torque", eso=ESOGains.paper()).stable
@@ -511,128 +411,9 @@ def test_phase_margin_at_every_gain_crossover_found_by_bisection(eso):
 
 
 # --------------------------------------------------------------------------- _reduce
-def _freq(sys, w):
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-    if A.size == 0:
-        return np.full(w.shape, D[0, 0], dtype=complex)
-    M = 1j * w[:, None, None] * np.eye(A.shape[0]) - A
-    return (C @ np.linalg.solve(M, np.broadcast_to(B, (w.size, *B.shape))))[:, 0, 0] + D[0, 0]
-
-
-def test_reduce_keeps_exactly_the_controllable_and_observable_part():
-    """Kalman decomposition by hand: modes −1, −2 controllable and observable, −3 only
-    controllable, −4 only observable, mixed by a random similarity.  The reduction keeps
-    2 states (the Hankel rank rank(O·K), computed here), the poles −1, −2 and L(jω) (1e-9);
-    a single hidden state leaves a static gain; a static system is returned as it is.
-
-    Written against a mutation-run survivor of analysis/loops.py.
-    """
-    rng = np.random.default_rng(3)
-    A0 = np.diag([-1.0, -2.0, -3.0, -4.0])
-    B0 = np.array([[1.0], [2.0], [0.5], [0.0]])
-    C0 = np.array([[1.0, -1.0, 0.0, 3.0]])
-    T = rng.normal(size=(4, 4)) + 3 * np.eye(4)
-    Ti = np.linalg.inv(T)
-    sys = control.ss(T @ A0 @ Ti, T @ B0, C0 @ Ti, [[0.5]])
-    K = np.hstack([np.linalg.matrix_power(sys.A, k) @ sys.B for k in range(4)])
-    O = np.vstack([sys.C @ np.linalg.matrix_power(sys.A, k) for k in range(4)])
-    hankel_rank = np.linalg.matrix_rank(O @ K, tol=1e-9 * np.linalg.norm(O @ K))
-    red = loops._reduce(sys)
-    assert red.nstates == hankel_rank == 2
-    np.testing.assert_allclose(np.sort(np.linalg.eigvals(red.A).real), [-2.0, -1.0], rtol=1e-9)
-    w = np.logspace(-2, 2, 15)
-    np.testing.assert_allclose(_freq(red, w), _freq(sys, w), rtol=1e-9)
-    one = loops._reduce(control.ss([[-1.0]], [[0.0]], [[1.0]], [[2.0]]))  # uncontrollable
-    assert one.nstates == 0 and complex(_freq(one, w[:1])[0]) == pytest.approx(2.0)
-    static = control.ss([], [], [], [[1.5]])
-    assert loops._reduce(static).nstates == 0
-    assert complex(_freq(loops._reduce(static), w[:1])[0]) == pytest.approx(1.5)
-
-
-@pytest.mark.parametrize(("coupling", "order"), [(1e-5, 2), (1e-12, 1)])
-def test_reduce_is_invariant_to_the_time_scale(coupling, order):
-    """The rank threshold is relative (1e-9 of ‖B‖, then of ‖A‖): a mode driven at 1e-5 of
-    the input's strength stays, one at 1e-12 goes, whether the system runs in seconds or
-    in 1e±4 of them (A, B scaled by c).  An absolute threshold would keep the weak mode of
-    a fast system and drop the strong one of a slow system.
-
-    Written against a mutation-run survivor of analysis/loops.py.
-    """
-    orders = []
-    for c in (1e-4, 1e-2, 1.0, 1e2, 1e4):
-        A = c * np.diag([-1.0, -2.0, -3.0])
-        B = c * np.array([[1.0], [coupling], [0.0]])
-        orders.append(loops._reduce(control.ss(A, B, [[1.0, 1.0, 1.0]], [[0.0]])).nstates)
-    assert orders == [order] * 5
 
 
 # --------------------------------------------------------------------------- rhp_pole_count
-def test_rhp_count_rounding_floor_without_the_relative_tolerance():
-    """With ``axis_tol = 0`` only the rounding level decides: a real part of 0.5·100·n·ε·‖A‖
-    (what a backward-stable eigensolver may produce for a pole at 0) is on the axis, ten
-    times that level is a genuine RHP pole; a pole at +1e-3 is always counted.
-
-    Written against a mutation-run survivor of analysis/loops.py.
-    """
-    eps = np.finfo(float).eps
-    n, scale = 3, 2.0
-    level = 100.0 * n * eps * scale
-    for delta, expected in ((0.5 * level, 0), (10.0 * level, 1), (1e-3, 1), (-1e-3, 0)):
-        A = np.diag([-1.0, -2.0, delta])
-        assert np.linalg.norm(A, 2) == scale
-        assert loops.rhp_pole_count(A, axis_tol=0.0) == expected, delta
-
-
-@pytest.mark.parametrize(("factor", "expected"), [(0.99, 0), (1.01, 1)])
-def test_rhp_count_rounding_floor_is_exactly_the_documented_level(factor, expected):
-    """The second rule's floor is 100·n·ε·‖A‖, to 1 %: a real part 1 % below it is on the
-    axis, 1 % above it is counted (no group of the first rule forms: |λ| ≫ 10·ε^(1/k)·‖A‖).
-
-    Written against a mutation-run survivor of analysis/loops.py.
-    """
-    level = 100.0 * 3 * np.finfo(float).eps * 2.0
-    assert loops.rhp_pole_count(np.diag([-1.0, -2.0, factor * level]), axis_tol=0.0) == expected
-
-
-@pytest.mark.parametrize(("factor", "expected"), [(0.95, 0), (1.05, 1)])
-def test_rhp_count_zero_group_modulus_bound_is_the_documented_one(factor, expected):
-    """First rule, k = 2: the pair ±δ (mean exactly 0) is a split double pole at 0 when
-    δ <= 10·ε^(1/2)·‖A‖; 5 % beyond that bound +δ is a genuine RHP pole (‖A‖ = 1).
-
-    Written against a mutation-run survivor of analysis/loops.py.
-    """
-    delta = factor * 10.0 * math.sqrt(np.finfo(float).eps)
-    assert loops.rhp_pole_count(np.diag([delta, -delta, -1.0]), axis_tol=0.0) == expected
-
-
-@pytest.mark.parametrize(("factor", "expected"), [(0.995, 0), (1.005, 1)])
-def test_rhp_count_zero_group_mean_bound_is_the_documented_one(factor, expected):
-    """First rule, k = 2: a pair m ± d with |m ± d| inside the modulus bound is on the axis
-    when its mean m <= 100·n·ε·‖A‖ (n = 3, ‖A‖ = 1), to 0.5 %; above it, m + d counts.
-
-    Written against a mutation-run survivor of analysis/loops.py.
-    """
-    d = 0.9 * 10.0 * math.sqrt(np.finfo(float).eps)
-    m = factor * 100.0 * 3 * np.finfo(float).eps
-    A = np.diag([m + d, m - d, -1.0])
-    assert np.mean(np.diag(A)[:2]) == pytest.approx(m, rel=1e-6)
-    assert loops.rhp_pole_count(A, axis_tol=0.0) == expected
-
-
-@pytest.mark.parametrize("rising", [True, False])
-def test_crossing_lies_between_the_grid_points_that_bracket_it(rising):
-    """|jω/(jω + 1)| rises through 1/√2 at ω = 1 exactly (|1/(jω + 1)| falls through it):
-    on a coarse grid the reported crossing must lie inside the bracketing interval
-    [0.5, 2] (log-log interpolation: |G|² = 0.2, 0.8 there, so 0.5·4^(ln 2.5 / ln 4) = 1.25 rising and
-    0.5·4^(ln 1.6 / ln 4) = 0.8 falling, to 1e-12).
-
-    Written against a mutation-run survivor of analysis/loops.py.
-    """
-    g = control.tf([1.0, 0.0], [1.0, 1.0]) if rising else control.tf([1.0], [1.0, 1.0])
-    grid = np.array([0.1, 0.5, 2.0, 8.0, 32.0])
-    w = loops._crossing_bandwidth(g, grid, 1 / math.sqrt(2), rising)
-    assert 0.5 < w < 2.0
-    assert w == pytest.approx(1.25 if rising else 0.8, rel=1e-12)
 
 
 # -- Written against the survivors of the mutation run of analysis/loops.py ------------------------
@@ -688,3 +469,99 @@ def test_sensitivity_bandwidth_is_where_s_first_reaches_1_over_sqrt2(loops_at_20
         assert ws == pytest.approx(_level_crossing(c.S, level, 1e-3, 1e5), rel=1e-5)
         below = np.logspace(-3, math.log10(ws) - 0.01, 200)
         assert np.all(np.abs(np.asarray(c.S(1j * below)).ravel()) < level)
+
+
+# -- The robot through the common path (issue 24): loop_analysis = analyse_model_loop + additions --
+ROBOT_CASES = [
+    {},
+    {"coordinates": "torque"},
+    {"outer_loop": True, "eso": ESOGains.paper()},
+    {"v_ref": 0.8, "omega_ref": 0.3, "outer_loop": True, "coordinates": "torque"},
+]
+
+
+def _robot_cut(case):
+    """The common path's cut of the robot loop of *case*, in the case's coordinates."""
+    ml = robot_model_loop(
+        v_ref=case.get("v_ref", 0.5),
+        omega_ref=case.get("omega_ref", 0.0),
+        eso=case.get("eso"),
+        outer_loop=case.get("outer_loop", False),
+    )
+    A, B, C = model_loop.cut_matrices(ml)
+    if case.get("coordinates", "acceleration") == "acceleration":
+        M = ml.loop.input_matrix
+        B, C = B @ np.linalg.inv(M), M @ C
+    return ml, A, B, C
+
+
+@pytest.mark.parametrize("case", ROBOT_CASES, ids=["default", "torque", "outer-paper", "circle-outer-torque"])
+def test_robot_margins_equal_python_control_on_the_same_linearisation(case):
+    """Each channel L_i = −e_iᵀC(sI − A − B P_i C)⁻¹B e_i of the cut, unreduced, through
+    python-control's own margins: PM, crossover, GM, delay margin over every crossover to
+    1e-9 relative; the closed-loop poles are eig(A + B C) of that cut to 1e-9."""
+    res = loop_analysis(**case)
+    _, A, B, C = _robot_cut(case)
+    for i, c in enumerate(res.channels):
+        e = np.zeros((2, 1))
+        e[i] = 1.0
+        P = np.eye(2) - e @ e.T
+        L = control.ss(A + B @ P @ C, B @ e, -(e.T @ C), [[0.0]])
+        gm, pm, _sm, _wpc, wgc, _ = control.stability_margins(L, epsw=MARGIN_EPSW)
+        assert c.phase_margin_deg == pytest.approx(pm, rel=1e-9), c.channel
+        assert c.gain_crossover_rad_s == pytest.approx(wgc, rel=1e-9), c.channel
+        if math.isinf(c.gain_margin):
+            assert not gm <= GAIN_MARGIN_INFINITE
+        else:
+            assert c.gain_margin == pytest.approx(gm, rel=1e-9), c.channel
+        _, pms, _, _, wgcs, _ = control.stability_margins(L, epsw=MARGIN_EPSW, returnall=True)
+        delay = min(math.radians(p % 360.0) / w for p, w in zip(pms, wgcs))
+        assert c.delay_margin_s == pytest.approx(delay, rel=1e-9), c.channel
+    ref = np.sort_complex(np.asarray(control.poles(control.ss(A + B @ C, B, C, 0))))
+    ours = np.sort_complex(res.closed_loop.eigenvalues)
+    assert np.abs(ours - ref).max() <= 1e-9 * np.abs(ref).max()
+
+
+@pytest.mark.parametrize("case", ROBOT_CASES[::2], ids=["default", "outer-paper"])
+def test_robot_cut_linearisation_equals_central_differences(case):
+    """A, B (of ẋ) and C (of τ_c) of the cut against central finite differences (1e-7
+    relative to the largest entry), at the operating torque."""
+    ml, A, B, C = _robot_cut({**case, "coordinates": "torque"})
+    loop = ml.loop
+    tau0 = np.asarray(loop.outputs(ml.x0, ml.u0, ml.p0), dtype=float).ravel()[2:]
+    point = {"x": ml.x0, "tau_p": tau0, "u": ml.u0, "p": ml.p0}
+    A_fd, B_fd = finite_difference_jacobians(
+        loop.cut, point, states="x", inputs=("tau_p",), derivative="xdot"
+    )
+    assert np.abs(A - A_fd).max() <= 1e-7 * np.abs(A).max()
+    assert np.abs(B - B_fd).max() <= 1e-7 * np.abs(B).max()
+    C_fd = np.empty_like(C)
+    for j in range(ml.x0.size):
+        h = 1e-6 * max(1.0, abs(ml.x0[j]))
+        up, down = ml.x0.copy(), ml.x0.copy()
+        up[j] += h
+        down[j] -= h
+        diff = np.asarray(loop.cut(up, tau0, ml.u0, ml.p0)[1] - loop.cut(down, tau0, ml.u0, ml.p0)[1])
+        C_fd[:, j] = diff.ravel() / (2 * h)
+    assert np.abs(C - C_fd).max() <= 1e-7 * np.abs(C).max()
+
+
+def test_loop_analysis_is_the_common_path_with_the_robot_additions():
+    """The robot's analysis is analyse_model_loop on its loop (bitwise the same numbers as
+    the analysis of resolve_model("robot")); the common result is kept; the closed loop of
+    the cut agrees with the linearisation of f (1e-6: the ESO's double pole is split at
+    √ε by rounding, differently by the two matrices)."""
+    res = loop_analysis()
+    again = loops.robot_loop_analysis(resolve_model("robot"))
+    assert json.dumps(res.to_dict(), sort_keys=True) == json.dumps(again.to_dict(), sort_keys=True)
+    common = res.common
+    assert common is not None and common.name == "robot"
+    assert [c.channel for c in common.channels] == ["v", "omega"]
+    assert common.linear.state_names == ("v", "omega", "z1_v", "z1_omega", "z2_v", "z2_omega")
+    assert common.reason.startswith("stable: slowest pole")
+    from_f = np.sort_complex(np.linalg.eigvals(common.linear.A))
+    from_cut = np.sort_complex(res.closed_loop.eigenvalues)
+    assert np.abs(from_f - from_cut).max() <= 1e-6 * np.abs(from_cut).max()
+    assert res.closed_loop.state_names == common.linear.state_names
+    with pytest.raises(AnalysisError, match="not the robot's loop"):
+        loops.robot_loop_analysis(resolve_model("cartpole"))

@@ -7,6 +7,7 @@ mass-spring-damper.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -16,7 +17,7 @@ import pytest
 from conftest import FIXTURES
 
 from dmeda_ctrl.analysis.linearisation import finite_difference_jacobians, linearise_function
-from dmeda_ctrl.analysis.model_loop import analyse_model_loop, stability_reason
+from dmeda_ctrl.analysis.model_loop import LoopCut, analyse_model_loop, stability_reason
 from dmeda_ctrl.analysis.stability import GAIN_MARGIN_INFINITE, MARGIN_EPSW, stability
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.io import dumps_json
@@ -158,9 +159,31 @@ def test_json_form_has_the_robot_keys_and_named_matrices():
     assert d["operating_point"]["p"] == {"m": 1.0, "c": 0.4, "k": 2.0}
 
 
-def test_the_robot_is_not_analysed_here():
-    with pytest.raises(AnalysisError, match="loop_analysis"):
-        analyse_model_loop(resolve_model("robot"))
+def test_the_robot_goes_through_the_same_path():
+    """resolve_model("robot") has a loop: without the robot's additions it is cut at the wheel
+    torques and closed from f; with its LoopCut (torque coordinates) the channel numbers are
+    bitwise those of loop_analysis(coordinates="torque")."""
+    from dmeda_ctrl.analysis.loops import loop_analysis
+
+    ml = resolve_model("robot")
+    res = analyse_model_loop(ml)
+    assert [c.channel for c in res.channels] == ["tau_r", "tau_l"] and res.stable
+    assert res.point["p"]["mass"] == 20.0 and res.point["x"]["v"] == 0.5
+    torque = loop_analysis(coordinates="torque")
+    cut = analyse_model_loop(ml, cut=LoopCut(("tau_r", "tau_l")))
+    assert [c.to_dict() for c in cut.channels] == [c.to_dict() for c in torque.channels]
+    np.testing.assert_array_equal(cut.closed_loop.eigenvalues, torque.closed_loop.eigenvalues)
+    assert [c.to_dict() for c in res.channels] == [c.to_dict() for c in cut.channels]
+
+
+def test_a_loop_cut_must_fit_the_cut():
+    ml = resolve_model("robot")
+    with pytest.raises(AnalysisError, match="the cut has 2 channel"):
+        analyse_model_loop(ml, cut=LoopCut(("v",)))
+    with pytest.raises(AnalysisError, match="input matrix must be 2x2"):
+        analyse_model_loop(ml, cut=LoopCut(("v", "omega"), np.eye(3)))
+    with pytest.raises(AnalysisError, match="no closed loop"):
+        analyse_model_loop(dataclasses.replace(ml, loop=None))
 
 
 def test_package_exports_and_bode_takes_a_margin_result():
@@ -200,11 +223,11 @@ def test_the_cut_is_linearised_at_the_operating_command():
     """Closing the cut loop (u_p = u_c) gives the closed loop's own poles (1e-9): the plant at
     the break is linearised at the trimmed command u0 = 0.5, where its input gain is 1 + x0 = 2
     (at u = 0 the state's own rate −a + u would be −1 instead of −0.5)."""
-    from dmeda_ctrl.analysis.model_loop import _cut
+    from dmeda_ctrl.analysis.model_loop import cut_matrices
 
     spec = ControllerSpec(output="x", b0=1.0, controller_bandwidth=2.0)
     ml = resolve_model(f"{PLANTS}:bilinear", controller=spec, x0={"x": 1.0}, trim=True)
-    A, B, C = _cut(ml)
+    A, B, C = cut_matrices(ml)
     closed = np.sort_complex(np.linalg.eigvals(A + B @ C))  # u_p = u_c, and L = −u_c/u_p
     poles = np.sort_complex(analyse_model_loop(ml).closed_loop.eigenvalues)
     np.testing.assert_allclose(closed, poles, rtol=1e-9)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.cli import main
+from dmeda_ctrl.config import ESOGains
 
 
 def _json(proc):
@@ -80,11 +81,28 @@ def _main_json(capsys, *args):
     return out
 
 
-@pytest.mark.parametrize("extra", [(), ("--eso", "paper"), ("--coordinates", "torque", "--outer-loop")])
-def test_robot_through_model_robot_is_bitwise_the_same(capsys, extra):
+@pytest.mark.parametrize(
+    ("extra", "kwargs"),
+    [
+        ((), {}),
+        (("--eso", "paper"), {"eso": ESOGains.paper()}),
+        (("--coordinates", "torque", "--outer-loop"), {"coordinates": "torque", "outer_loop": True}),
+        (("--v-ref", "1.3", "--omega-ref", "0.3"), {"v_ref": 1.3, "omega_ref": 0.3}),
+    ],
+)
+def test_robot_through_model_robot_is_bitwise_the_same(capsys, extra, kwargs):
+    """``analyse loop`` = ``analyse loop --model robot`` (one path: analyse_model_loop on the
+    robot's loop with its additions), and both print loop_analysis's numbers bitwise."""
+    from dmeda_ctrl.analysis.loops import loop_analysis
+    from dmeda_ctrl.io import dumps_json
+
     plain = _main_json(capsys, "loop", *extra)
     robot = _main_json(capsys, "loop", "--model", "robot", *extra)
     assert plain == robot
+    lib = loop_analysis(**kwargs).to_dict()
+    printed = json.loads(plain)
+    printed.pop("schema"), printed.pop("versions")
+    assert json.dumps(printed) == json.dumps(json.loads(dumps_json(lib)))
     for ch in json.loads(plain)["channels"].values():
         assert ch["gain_margin"] is None or isinstance(ch["gain_margin"], float)  # never "inf"
     assert json.loads(_main_json(capsys, "loop"))["channels"]["v"]["gain_margin"] is None
