@@ -565,3 +565,46 @@ def test_loop_analysis_is_the_common_path_with_the_robot_additions():
     assert res.closed_loop.state_names == common.linear.state_names
     with pytest.raises(AnalysisError, match="not the robot's loop"):
         loops.robot_loop_analysis(resolve_model("cartpole"))
+
+
+def _former_dedicated_pipeline(
+    v_ref=0.5, omega_ref=0.0, eso=None, outer_loop=False, coordinates="acceleration"
+):
+    """The robot's analysis as it was before it went through the common path: the analysis's
+    own error loop (tracking_error_loop, parameters baked in), cut at τ_p = 0, the pose
+    states dropped by index, the acceleration transform, channel_loop, eig(A + B C)."""
+    from dmeda_ctrl.analysis.error_models import tracking_error_loop
+    from dmeda_ctrl.analysis.linearisation import linearise_function
+    from dmeda_ctrl.analysis.stability import stability
+
+    loop = tracking_error_loop(None, v_ref, omega_ref, 0.0, eso, outer_loop=outer_loop)
+    lin = linearise_function(
+        loop.open_f,
+        {"x": loop.x0, "tau_p": np.zeros(2), "w": np.zeros(5)},
+        states="x",
+        inputs=("tau_p",),
+        outputs="tau_c",
+    )
+    keep = np.arange(9) if outer_loop else np.arange(3, 9)
+    A, B, C = np.array(lin.A)[np.ix_(keep, keep)], np.array(lin.B)[keep], np.array(lin.C)[:, keep]
+    if coordinates == "acceleration":
+        B, C = B @ np.linalg.inv(loop.input_matrix), loop.input_matrix @ C
+    names = ("v", "omega") if coordinates == "acceleration" else ("tau_r", "tau_l")
+    grid = np.logspace(-3, 5, 3000)
+    channels = [loop_channels.channel_loop(n, A, B, C, i, grid).to_dict() for i, n in enumerate(names)]
+    return channels, stability(A + B @ C).eigenvalues
+
+
+@pytest.mark.parametrize(
+    "case",
+    [*ROBOT_CASES, {"omega_ref": 0.005, "eso": ESOGains.from_bandwidth(30.0)}],
+    ids=["default", "torque", "outer-paper", "circle-outer-torque", "slow-yaw-wo30"],
+)
+def test_the_common_path_gives_the_former_dedicated_numbers_bitwise(case):
+    """No golden numbers: the former pipeline recomputed from the analysis's own error loop.
+    Every channel number and every pole equal bit for bit (the common path binds the
+    parameters before differentiating, so CasADi folds the same constants)."""
+    res = loop_analysis(**case)
+    channels, poles = _former_dedicated_pipeline(**case)
+    assert json.dumps([c.to_dict() for c in res.channels]) == json.dumps(channels)
+    np.testing.assert_array_equal(res.closed_loop.eigenvalues, poles)

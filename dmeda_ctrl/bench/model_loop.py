@@ -6,8 +6,9 @@
   the analysis uses);
 * the linearisation equals a central finite difference of the loop Function to 1e-7
   (relative to the largest entry);
-* the robot through ``--model robot`` gives the same JSON, byte for byte, as the dedicated
-  path (``loop_analysis`` on the default configuration).
+* the robot through ``--model robot`` (``robot_loop_analysis`` of ``resolve_model("robot")``,
+  the common path with the robot's additions) gives the same JSON, byte for byte, as
+  ``dmeda analyse loop`` (``loop_analysis`` on the default configuration).
 
 Cases: the built-in cart-pole at the hanging equilibrium, the cart-pole with a heavier
 pendulum at a trimmed cart position, and the robot. The analysis time is a timing table.
@@ -104,14 +105,14 @@ def model_loop_targets(quick: bool = False) -> dict[str, Any]:
         ``cases`` (name -> numbers), ``robot_bitwise`` (bool), the tolerances.
     """
     del quick
-    from dmeda_ctrl.analysis.loops import loop_analysis
+    from dmeda_ctrl.analysis.loops import loop_analysis, robot_loop_analysis
     from dmeda_ctrl.config import default_config
     from dmeda_ctrl.io import dumps_json
     from dmeda_ctrl.models.entry import resolve_model
 
     cases = {name: _case(kwargs) for name, kwargs in _CASES.items()}
-    robot = resolve_model("robot").config
-    same = dumps_json(loop_analysis(default_config()).to_dict()) == dumps_json(loop_analysis(robot).to_dict())
+    through_model = robot_loop_analysis(resolve_model("robot")).to_dict()
+    same = dumps_json(loop_analysis(default_config()).to_dict()) == dumps_json(through_model)
     return {
         "cases": cases,
         "robot_bitwise": bool(same),
@@ -159,7 +160,7 @@ def model(ctx: BenchContext) -> ExperimentResult:
         )
     rows.append(
         {
-            "case": "robot: --model robot JSON == dedicated path",
+            "case": "robot: --model robot JSON == analyse loop",
             "targets": "met" if data["robot_bitwise"] else "NOT met",
         }
     )
