@@ -6,8 +6,7 @@ linearisation  exact CasADi linearisation of named Functions -> control.StateSpa
 error_models   tracking-error LTI models (kinematic loop; full loop with velocity dynamics + ESO)
 stability      eigenvalues, damping, time scales, Lyapunov certificate
 loop_channels  one loop broken at one input: L, S, T, margins, peaks, bandwidths
-model_loop     any closed loop (``--model``, the robot's too) at its operating point: poles,
-               verdict, margins
+model_loop     any closed loop (``--model``, the robot's too) at its operating point: margins
 loops          the robot's loop analysis: the common one plus its cut coordinates, friction note
 observer       ESO gain study (closed forms + python-control), recommendation
 observer_sim   time-domain side of the study (square wave, friction limit cycle, noise)

@@ -168,8 +168,10 @@ def _with_parameters(cut: ca.Function, p: np.ndarray) -> ca.Function:
     """*cut* with its parameters bound to *p* before it is differentiated (SX Functions).
 
     The constant subexpressions are folded as in a loop built at these parameters, so the
-    Jacobians are bitwise those of such a loop (the robot's published margins are computed
-    so; a different rounding of one entry moves its ill-conditioned margins by 1e-9).
+    Jacobians are bitwise those of such a loop.  The robot's margins were always computed
+    on a loop built at its parameters; differentiating with ``p`` symbolic rounds one entry
+    of its outer loop's A one ulp differently, which moves the gain margin by 7e-10 and the
+    Ms frequency by 7e-8 (relative): ill-conditioned numbers, kept bitwise this way.
     """
     if not cut.is_a("SXFunction"):
         return cut
@@ -228,7 +230,10 @@ def _read_cut(
         M = np.asarray(cut.input_matrix, dtype=float)
         if M.shape != (B.shape[1],) * 2:
             raise AnalysisError(f"the input matrix must be {B.shape[1]}x{B.shape[1]}, is {M.shape}")
-        B, C = B @ np.linalg.inv(M), M @ C
+        try:
+            B, C = B @ np.linalg.inv(M), M @ C
+        except np.linalg.LinAlgError:
+            raise AnalysisError("the input matrix of the cut is singular") from None
     A_cl = A + B @ C
     closed = StabilityResult(**{**stability(A_cl).__dict__, "state_names": tuple(ml.loop.states.names)})
     return channels, B, C, closed, stability_reason(A_cl, closed)

@@ -182,6 +182,8 @@ def test_a_loop_cut_must_fit_the_cut():
         analyse_model_loop(ml, cut=LoopCut(("v",)))
     with pytest.raises(AnalysisError, match="input matrix must be 2x2"):
         analyse_model_loop(ml, cut=LoopCut(("v", "omega"), np.eye(3)))
+    with pytest.raises(AnalysisError, match="input matrix of the cut is singular"):
+        analyse_model_loop(ml, cut=LoopCut(("v", "omega"), np.ones((2, 2))))
     with pytest.raises(AnalysisError, match="no closed loop"):
         analyse_model_loop(dataclasses.replace(ml, loop=None))
 
