@@ -9,7 +9,7 @@ def test_model_targets_are_met():
     from dmeda_ctrl.bench.model_loop import FD_RTOL, POLE_MARGIN_RTOL, model_loop_targets
 
     data = model_loop_targets(quick=True)
-    assert data["robot_bitwise"] is True and len(data["cases"]) == 2
+    assert data["robot_bitwise"] is True and len(data["cases"]) == 3
     for case in data["cases"].values():
         assert case["poles_rel_diff"] <= POLE_MARGIN_RTOL and case["margins_rel_diff"] <= POLE_MARGIN_RTOL
         assert case["fd_rel_diff"] <= FD_RTOL and case["verdict"] == "stable"

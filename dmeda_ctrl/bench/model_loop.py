@@ -11,7 +11,9 @@
   ``dmeda analyse loop`` (``loop_analysis`` on the default configuration).
 
 Cases: the built-in cart-pole at the hanging equilibrium, the cart-pole with a heavier
-pendulum at a trimmed cart position, and the robot. The analysis time is a timing table.
+pendulum at a trimmed cart position, and the robot (its velocity loops through the common
+path, cut at the control accelerations: every channel against python-control, the closed
+loop of that cut). The analysis time is a timing table.
 """
 
 from __future__ import annotations
@@ -33,9 +35,13 @@ POLE_MARGIN_RTOL = 1e-9
 #: Exact linearisation against central differences (relative to the largest entry).
 FD_RTOL = 1e-7
 
-_CASES: dict[str, dict[str, Any]] = {
-    "cartpole (hanging)": {},
-    "cartpole (m = 0.5, trimmed at x = 0.5)": {"parameters": {"m": 0.5}, "x0": {"x": 0.5}, "trim": True},
+_CASES: dict[str, tuple[str, dict[str, Any]]] = {
+    "cartpole (hanging)": ("cartpole", {}),
+    "cartpole (m = 0.5, trimmed at x = 0.5)": (
+        "cartpole",
+        {"parameters": {"m": 0.5}, "x0": {"x": 0.5}, "trim": True},
+    ),
+    "robot (v_r = 0.5 m/s, velocity loops, acceleration cut)": ("robot", {}),
 }
 
 
@@ -44,48 +50,80 @@ def _rel(a: Any, b: Any) -> float:
     return float(np.abs(a - b).max(initial=0.0) / max(1.0, float(np.abs(b).max(initial=0.0))))
 
 
-def _case(kwargs: dict[str, Any]) -> dict[str, Any]:
+def _reference_cut(ml: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The cut linearised independently of the analysis (``p`` symbolic, no binding), in
+    the coordinates the analysis reads it (the robot: a = M τ)."""
+    from dmeda_ctrl.analysis.linearisation import linearise_function
+
+    cut = ml.loop.cut
+    names = list(cut.name_in())
+    u_c0 = np.asarray(cut(ml.x0, np.zeros(cut.numel_in(1)), ml.u0, ml.p0)[1], dtype=float).ravel()
+    lin = linearise_function(
+        cut,
+        {names[0]: ml.x0, names[1]: u_c0, names[2]: ml.u0, names[3]: ml.p0},
+        states=names[0],
+        inputs=(names[1],),
+        outputs=cut.name_out(1),
+        derivative=cut.name_out(0),
+    )
+    A, B, C = (np.asarray(m, dtype=float) for m in (lin.A, lin.B, lin.C))
+    if ml.is_robot:
+        M = ml.loop.input_matrix
+        B, C = B @ np.linalg.inv(M), M @ C
+    return A, B, C
+
+
+def _margin_diff(channels: Any, A: np.ndarray, B: np.ndarray, C: np.ndarray) -> float:
+    """Largest relative difference of PM, crossover, delay and gain margin to python-control's
+    on each channel's full-order loop L_i = −e_iᵀC(sI − A − B P_i C)⁻¹B e_i."""
     import control
 
-    from dmeda_ctrl.analysis.linearisation import finite_difference_jacobians, linearise_function
-    from dmeda_ctrl.analysis.model_loop import analyse_model_loop
     from dmeda_ctrl.analysis.stability import MARGIN_EPSW
+
+    worst = 0.0
+    for i, c in enumerate(channels):
+        e = np.zeros((B.shape[1], 1))
+        e[i] = 1.0
+        L = control.ss(A + B @ (np.eye(B.shape[1]) - e @ e.T) @ C, B @ e, -(e.T @ C), [[0.0]])
+        gm, pm, _sm, _wpc, wgc, _ = control.stability_margins(L, epsw=MARGIN_EPSW)
+        _, pms, _, _, wgcs, _ = control.stability_margins(L, epsw=MARGIN_EPSW, returnall=True)
+        delay = min(math.radians(p % 360.0) / w for p, w in zip(pms, wgcs))  # every gain crossover
+        pairs = [(c.phase_margin_deg, pm), (c.gain_crossover_rad_s, wgc), (c.delay_margin_s, delay)]
+        if math.isfinite(c.gain_margin):
+            pairs.append((c.gain_margin, gm))
+        worst = max(worst, *(abs(a - b) / max(abs(b), 1e-300) for a, b in pairs))
+    return float(worst)
+
+
+def _case(model: str, kwargs: dict[str, Any]) -> dict[str, Any]:
+    import control
+
+    from dmeda_ctrl.analysis.linearisation import finite_difference_jacobians
+    from dmeda_ctrl.analysis.loops import robot_loop_analysis
+    from dmeda_ctrl.analysis.model_loop import analyse_model_loop
     from dmeda_ctrl.models.entry import resolve_model
 
-    ml = resolve_model("cartpole", **kwargs)
+    ml = resolve_model(model, **kwargs)
     t0 = time.perf_counter()
-    res = analyse_model_loop(ml)
+    # the robot: what `analyse loop --model robot` runs (the common path with its additions)
+    res = robot_loop_analysis(ml).common if ml.is_robot else analyse_model_loop(ml)
     seconds = time.perf_counter() - t0
     lin = res.linear
-    poles = np.sort_complex(np.asarray(control.poles(control.ss(lin.A, lin.B, lin.C, lin.D))))
     A_fd, B_fd = finite_difference_jacobians(ml.loop.f, ml.point())
     fd = max(
         float(np.abs(lin.A - A_fd).max() / max(1.0, np.abs(lin.A).max())),
         float(np.abs(lin.B - B_fd).max() / max(1.0, np.abs(lin.B).max())),
     )
-    cut = linearise_function(
-        ml.loop.cut,
-        {"x": ml.x0, "u_p": [0.0], "u": ml.u0, "p": ml.p0},
-        states="x",
-        inputs=("u_p",),
-        outputs="u_c",
-        derivative="xdot",
-    )
-    L = control.ss(cut.A, cut.B, -cut.C, -cut.D)
-    gm, pm, _sm, _wpc, wgc, _ = control.stability_margins(L, epsw=MARGIN_EPSW)
-    _, pms, _, _, wgcs, _ = control.stability_margins(L, epsw=MARGIN_EPSW, returnall=True)
-    delay = min(math.radians(p % 360.0) / w for p, w in zip(pms, wgcs))  # every gain crossover
-    (c,) = res.channels
-    pairs = [(c.phase_margin_deg, pm), (c.gain_crossover_rad_s, wgc), (c.delay_margin_s, delay)]
-    if math.isfinite(c.gain_margin):
-        pairs.append((c.gain_margin, gm))
-    margins = max(abs(a - b) / max(abs(b), 1e-300) for a, b in pairs)
+    A, B, C = _reference_cut(ml)
+    # the closed loop the analysis reports: of f (a model), of the cut read in its coordinates (the robot)
+    closed = control.ss(A + B @ C, B, C, 0) if ml.is_robot else control.ss(lin.A, lin.B, lin.C, lin.D)
+    poles = np.sort_complex(np.asarray(control.poles(closed)))
     return {
         "poles_rel_diff": _rel(np.sort_complex(res.closed_loop.eigenvalues), poles),
-        "margins_rel_diff": float(margins),
+        "margins_rel_diff": _margin_diff(res.channels, A, B, C),
         "fd_rel_diff": fd,
         "verdict": res.closed_loop.verdict,
-        "phase_margin_deg": c.phase_margin_deg,
+        "phase_margin_deg": res.channels[0].phase_margin_deg,
         "states": lin.n_states,
         "analyse_seconds": seconds,
     }
@@ -110,7 +148,7 @@ def model_loop_targets(quick: bool = False) -> dict[str, Any]:
     from dmeda_ctrl.io import dumps_json
     from dmeda_ctrl.models.entry import resolve_model
 
-    cases = {name: _case(kwargs) for name, kwargs in _CASES.items()}
+    cases = {name: _case(model, kwargs) for name, (model, kwargs) in _CASES.items()}
     through_model = robot_loop_analysis(resolve_model("robot")).to_dict()
     same = dumps_json(loop_analysis(default_config()).to_dict()) == dumps_json(through_model)
     return {
