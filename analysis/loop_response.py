@@ -322,7 +322,7 @@ def loop_responses(
     tuple of ResponseComparison
         The step first, then one disturbance per control input.
     """
-    if ml.loop is None:
+    if ml.is_robot or ml.loop is None:
         raise AnalysisError("the robot's responses are dmeda track's")
     check_amplitudes(step, disturbance)
     u0 = _point(ml)[1]

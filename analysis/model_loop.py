@@ -201,14 +201,14 @@ def cut_matrices(ml: ModelLoop) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     AnalysisError
         The controller output depends directly on the cut input (``D ≠ 0``).
     """
-    loop = ml.loop
+    loop, pt = ml.loop, ml.point()
     n = loop.cut.numel_in(1)
     names = list(loop.cut.name_in())
     # u_c does not depend on u_p (checked below), so any u_p gives the operating command
-    u_c0 = np.asarray(loop.cut(ml.x0, np.zeros(n), ml.u0, ml.p0)[1], dtype=float).ravel()
+    u_c0 = np.asarray(loop.cut(pt["x"], np.zeros(n), pt["u"], pt["p"])[1], dtype=float).ravel()
     lin = linearise_function(
-        _with_parameters(loop.cut, ml.p0),
-        {names[0]: ml.x0, names[1]: u_c0, names[2]: ml.u0},
+        _with_parameters(loop.cut, pt["p"]),
+        {names[0]: pt["x"], names[1]: u_c0, names[2]: pt["u"]},
         states=names[0],
         inputs=(names[1],),
         outputs=loop.cut.name_out(1),

@@ -95,18 +95,29 @@ def _margin_diff(channels: Any, A: np.ndarray, B: np.ndarray, C: np.ndarray) -> 
     return float(worst)
 
 
+def _analysis(ml: Any) -> Any:
+    """What ``analyse loop --model`` runs (the robot: the common path with its additions)."""
+    from dmeda_ctrl.analysis.loops import robot_loop_analysis
+    from dmeda_ctrl.analysis.model_loop import analyse_model_loop
+    from dmeda_ctrl.errors import AnalysisError
+
+    if not ml.is_robot:
+        return analyse_model_loop(ml)
+    common = robot_loop_analysis(ml).common
+    if common is None:
+        raise AnalysisError("the robot's loop analysis kept no common analysis")
+    return common
+
+
 def _case(model: str, kwargs: dict[str, Any]) -> dict[str, Any]:
     import control
 
     from dmeda_ctrl.analysis.linearisation import finite_difference_jacobians
-    from dmeda_ctrl.analysis.loops import robot_loop_analysis
-    from dmeda_ctrl.analysis.model_loop import analyse_model_loop
     from dmeda_ctrl.models.entry import resolve_model
 
     ml = resolve_model(model, **kwargs)
     t0 = time.perf_counter()
-    # the robot: what `analyse loop --model robot` runs (the common path with its additions)
-    res = robot_loop_analysis(ml).common if ml.is_robot else analyse_model_loop(ml)
+    res = _analysis(ml)
     seconds = time.perf_counter() - t0
     lin = res.linear
     A_fd, B_fd = finite_difference_jacobians(ml.loop.f, ml.point())
