@@ -92,8 +92,8 @@ class ModelLoop:
     x0, u0, p0 : numpy.ndarray or None
         Operating point of the closed loop (state, loop inputs, parameters).
     config : Config or None
-        The robot's configuration (robot only: its gains, references and the sections that
-        are additions to the common path).
+        The robot's configuration (robot only: its parameters and gains, which the robot's
+        additions to the common path and its own commands read).
     trimmed : bool
         Whether the control input was solved for (``trim=True``).
     residual : float
