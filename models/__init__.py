@@ -11,6 +11,7 @@ disturbance  time-varying disturbance profiles and the CLI specs
 eso          linear and ``fal`` extended state observer (paper Eq. 9-11), ESO design of any order
 adrc         linear ADRC around any ode(x, u, p) model
 entry        one model entry point (``--model robot|cartpole|FILE.py:FUNC``) -> ModelLoop
+robot_loops  the robot's tracking loop about its reference with the common loop protocol
 user_model   a user's model with names, ControllerSpec, the model's TOML file
 model_file   running FILE.py:FUNC (the loader of every --model option)
 operating_point  the closed loop's equilibrium from the plant's, trim
@@ -39,7 +40,7 @@ benchmark    speed benchmark of the closed-loop simulation
 
 Every public name of these modules is re-exported here and imported lazily on first use
 (so ``import dmeda_ctrl.models`` stays cheap), e.g.
-``from dmeda_ctrl.models import ClosedLoopOptions, circle_reference, closed_loop, simulate``.
+``from dmeda_ctrl.models import ClosedLoopOptions, circle_reference, closed_loop, robot_loop, simulate``.
 """
 
 from __future__ import annotations
@@ -63,7 +64,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "mechanics": ("MechanicalModel", "christoffel_matrix", "lagrange_terms", "kkt_solution"),
     "derivation": ("DerivedRobotModel", "derive_robot"),
     "adrc": ("ADRCLoop", "ADRCSimulation", "adrc_controller", "controller_gains"),
-    "entry": ("ModelLoop", "resolve_model", "model_names", "with_observer_bandwidth"),
+    "entry": ("ModelLoop", "resolve_model", "model_names", "with_observer_bandwidth", "robot_model_loop"),
+    "robot_loops": ("RobotLoop", "robot_loop", "ROBOT_LOOP_STATES", "ROBOT_LOOP_OUTPUTS"),
     "user_model": ("NamedModel", "named_model", "ControllerSpec", "load_model_config"),
     "adrc_parts": ("ControllerAlone", "controller_alone", "plant_inputs"),
     "loop_run": ("InputDisturbance", "LoopSimulation", "simulate_loop"),
