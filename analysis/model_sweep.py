@@ -8,7 +8,10 @@ name or ``FILE.py:FUNC``, re-resolved in every worker process), the ADRC setting
 the input disturbance of ``dmeda track --model``).  Its :meth:`~ModelLoopSpec.build` gives a
 :class:`SweepLoop` (the parameter layout and nominal vector a study samples around); its runs
 are :func:`~dmeda_ctrl.models.loop_batch.simulate_loop_batch` (RK4 mapped over the sets),
-so a study's numbers do not depend on the executor nor on the split into tasks.
+so a study's numbers do not depend on the executor nor on the split into tasks.  With a
+sample ``period`` every run is ``dmeda track --model … --period T``'s: the loop's ADRC
+controller discretised (``method``, ``form``, ``delay_samples``) and held between samples on
+the continuous plant (:func:`~dmeda_ctrl.models.sampled_loop.simulate_sampled_loop`).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from dmeda_ctrl.models.batch import BatchResult
 from dmeda_ctrl.models.entry import ModelLoop, resolve_model
 from dmeda_ctrl.models.loop_batch import LOOP_METRIC_NAMES, simulate_loop_batch
 from dmeda_ctrl.models.loop_run import InputDisturbance, prepare_loop_run, simulate_loop
+from dmeda_ctrl.models.sampled_loop import prepare_sampled_loop_run, simulate_sampled_loop
 from dmeda_ctrl.models.user_model import ControllerSpec
 
 __all__ = ["ModelLoopSpec", "SweepLoop"]
@@ -77,6 +81,13 @@ class ModelLoopSpec:
         The reference from t = 0 of every run.
     disturbance : str, optional
         ``NAME:step|square|sine:AMPLITUDE[:PERIOD]`` on an input of every run.
+    period : float, optional
+        Run the ADRC controller discretely at this sample period [s] (``dt`` must divide it).
+    method, form : str
+        With *period*: the observer's discretisation (zoh, tustin, euler) and form
+        (predictive, current).
+    delay_samples : int
+        With *period*: the computation delay [samples].
     """
 
     model: str
@@ -87,6 +98,10 @@ class ModelLoopSpec:
     trim: bool = False
     setpoint: float | None = None
     disturbance: str | None = None
+    period: float | None = None
+    method: str = "zoh"
+    form: str = "predictive"
+    delay_samples: int = 0
 
     #: Metrics of the runs, and those drawn as histograms.
     metric_names: ClassVar[tuple[str, ...]] = LOOP_METRIC_NAMES
@@ -109,6 +124,23 @@ class ModelLoopSpec:
         if self.disturbance in (None, "none"):
             return None
         return InputDisturbance.parse(str(self.disturbance))
+
+    def sampled(self) -> dict[str, Any]:
+        """The discrete controller's keywords (empty without a :attr:`period`).
+
+        Returns
+        -------
+        dict
+            ``period``, ``method``, ``form``, ``delay_samples``.
+        """
+        if self.period is None:
+            return {}
+        return {
+            "period": self.period,
+            "method": self.method,
+            "form": self.form,
+            "delay_samples": self.delay_samples,
+        }
 
     def build(self) -> SweepLoop:
         """The resolved loop (once per process and recipe).
@@ -165,6 +197,7 @@ class ModelLoopSpec:
             setpoint=self.setpoint,
             disturbance=self.input_disturbance(),
             stop=stop,
+            **self.sampled(),
         )
 
     def check_runs(self, duration: float, dt: float) -> None:
@@ -181,9 +214,12 @@ class ModelLoopSpec:
         ModelError
             Naming the problem.
         """
-        prepare_loop_run(
-            self.build().ml, duration, dt, setpoint=self.setpoint, disturbance=self.input_disturbance()
-        )
+        ml, kw = self.build().ml, {"setpoint": self.setpoint, "disturbance": self.input_disturbance()}
+        if self.period is None:
+            prepare_loop_run(ml, duration, dt, **kw)
+        else:
+            sampled = self.sampled()
+            prepare_sampled_loop_run(ml, duration, dt, sampled.pop("period"), **sampled, **kw)
 
     def describe(self) -> dict[str, Any]:
         """The study's settings of this loop (``meta`` of the summary).
@@ -192,7 +228,11 @@ class ModelLoopSpec:
         -------
         dict
         """
-        return {"model": self.build().ml.name, "setpoint": self.setpoint, "disturbance": self.disturbance}
+        out = {"model": self.build().ml.name, "setpoint": self.setpoint, "disturbance": self.disturbance}
+        sampled = self.sampled()
+        if sampled:
+            sampled["discretisation"] = sampled.pop("method")
+        return {**out, **sampled}
 
     def worst_runs(
         self, batch: BatchResult, order: list[int], duration: float, dt: float
@@ -214,17 +254,18 @@ class ModelLoopSpec:
         """
         import dataclasses
 
-        ml = self.build().ml
+        ml, sampled = self.build().ml, self.sampled()
+        kw = {"setpoint": self.setpoint, "disturbance": self.input_disturbance()}
         out = []
         for i in order:
+            one = dataclasses.replace(ml, p0=batch.parameters[i].copy())
             try:
-                res = simulate_loop(
-                    dataclasses.replace(ml, p0=batch.parameters[i].copy()),
-                    duration,
-                    dt,
-                    setpoint=self.setpoint,
-                    disturbance=self.input_disturbance(),
-                )
+                if sampled:
+                    period = sampled["period"]
+                    rest = {k: v for k, v in sampled.items() if k != "period"}
+                    res = simulate_sampled_loop(one, duration, dt, period, **rest, **kw)
+                else:
+                    res = simulate_loop(one, duration, dt, **kw)
             except DivergenceError:
                 continue
             out.append((i, res))

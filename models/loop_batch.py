@@ -12,11 +12,20 @@ metrics computed exactly as :func:`~.loop_run.simulate_loop` does.  A run whose 
 its metrics NaN, and the others go on.  Each run's numbers depend only on its own parameters
 (the mapped function evaluates each column alone), so the result does not depend on how the
 runs are split into groups or tasks.
+
+With a sample ``period`` every run is :func:`~.sampled_loop.simulate_sampled_loop`'s (the
+loop's ADRC controller discretised once, held between samples on the continuous plant): the
+run is built once (:func:`~.sampled_loop.prepare_sampled_loop_run`) and simulated per
+parameter set, each run exactly the one ``dmeda track --model … --period T`` makes with those
+parameters; a run the sampled loop makes diverge is marked ``diverged`` the same way.
 """
 
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -27,6 +36,7 @@ from dmeda_ctrl.limits import limit_value
 from .batch import BatchResult
 from .loop_metrics import StepMetrics
 from .loop_run import InputDisturbance, prepare_loop_run
+from .sampled_loop import prepare_sampled_loop_run
 
 __all__ = ["LOOP_METRIC_NAMES", "RUNS_PER_CALL", "simulate_loop_batch"]
 
@@ -48,6 +58,10 @@ def simulate_loop_batch(
     setpoint: float | None = None,
     disturbance: InputDisturbance | None = None,
     stop: threading.Event | None = None,
+    period: float | None = None,
+    method: str = "zoh",
+    form: str = "predictive",
+    delay_samples: int = 0,
 ) -> BatchResult:
     """Run *ml* once per parameter set.
 
@@ -66,6 +80,10 @@ def simulate_loop_batch(
     stop : threading.Event, optional
         Set to end the batch between two groups of runs (raises
         :class:`~dmeda_ctrl.errors.RunStopped`).
+    period : float, optional
+        Run the controller discretely at this sample period [s] (*dt* must divide it).
+    method, form, delay_samples
+        The discrete controller (:func:`~.sampled_loop.simulate_sampled_loop`; with *period*).
 
     Returns
     -------
@@ -76,7 +94,8 @@ def simulate_loop_batch(
     Raises
     ------
     ModelError
-        The robot, or parameter vectors of the wrong width.
+        The robot, parameter vectors of the wrong width, or (with *period*) the refusals of
+        :func:`~.sampled_loop.simulate_sampled_loop`.
     """
     if getattr(ml, "is_robot", False) or getattr(ml, "loop", None) is None:
         raise ModelError("simulate_loop_batch runs a --model loop; the robot has simulate_batch()")
@@ -89,11 +108,70 @@ def simulate_loop_batch(
     diverged = np.zeros(n, dtype=bool)
     at = np.full(n, np.nan)
     reasons: list[str | None] = [None] * n
+    runs = _BatchRuns(metrics, diverged, at, reasons)
+    if period is None:
+        _continuous_runs(ml, p, duration, dt, setpoint, disturbance, stop, runs)
+    else:
+        prep = prepare_sampled_loop_run(
+            ml,
+            duration,
+            dt,
+            period,
+            method=method,
+            form=form,
+            delay_samples=delay_samples,
+            setpoint=setpoint,
+            disturbance=disturbance,
+        )
+        for i in range(n):
+            if stop is not None and stop.is_set():
+                raise RunStopped("the batch was stopped")
+            runs.record(i, partial(prep.simulate, p[i]))
+    meta = {"duration": float(duration), "dt": float(dt), "runs": n, "setpoint": setpoint}
+    meta["disturbance"] = None if disturbance is None else disturbance.describe()
+    if period is not None:
+        meta.update(period=float(period), discretisation=method, form=form, delay_samples=int(delay_samples))
+    return BatchResult(p, names, metrics, diverged, tuple(reasons), at, (None,) * n, meta=meta)
+
+
+@dataclass(frozen=True)
+class _BatchRuns:
+    """The per-run records of a batch, filled run by run."""
+
+    metrics: dict[str, np.ndarray]
+    diverged: np.ndarray
+    at: np.ndarray
+    reasons: list[str | None]
+
+    def record(self, i: int, simulate: Callable[[], Any]) -> None:
+        """Run *simulate* as run *i*: its metrics, or its divergence (reason, time)."""
+        try:
+            run = simulate()
+        except DivergenceError as exc:
+            self.diverged[i], self.reasons[i] = True, str(exc)
+            self.at[i] = np.nan if exc.t is None else float(exc.t)
+            return
+        values = run.metrics.to_dict()
+        for name in LOOP_METRIC_NAMES:
+            self.metrics[name][i] = np.nan if values[name] is None else float(values[name])
+
+
+def _continuous_runs(
+    ml: Any,
+    p: np.ndarray,
+    duration: float,
+    dt: float,
+    setpoint: float | None,
+    disturbance: InputDisturbance | None,
+    stop: threading.Event | None,
+    runs: _BatchRuns,
+) -> None:
+    """The continuous runs: RK4 ``mapaccum`` mapped over groups of :data:`RUNS_PER_CALL`."""
     prep = prepare_loop_run(ml, duration, dt, setpoint=setpoint, disturbance=disturbance)
     steps = prep.times.size - 1
     per_run = (steps + 1) * (ml.loop.states.size + 1)  # a run alone is within the limit
     size = max(1, min(RUNS_PER_CALL, limit_value("samples") // per_run))
-    for a in range(0, n, size):
+    for a in range(0, p.shape[0], size):
         if stop is not None and stop.is_set():
             raise RunStopped("the batch was stopped")
         rows = p[a : a + size]
@@ -101,16 +179,4 @@ def simulate_loop_batch(
         p_steps = np.repeat(rows.T, steps, axis=1)  # the run's p is per step: one block of steps per run
         traj = np.asarray(prep.run.map(k)(prep.x0, prep.times[None, :-1], p_steps, prep.u), dtype=float)
         for j in range(k):
-            i = a + j
-            try:
-                run = prep.finish(traj[:, j * steps : (j + 1) * steps], rows[j])
-            except DivergenceError as exc:
-                diverged[i], reasons[i] = True, str(exc)
-                at[i] = np.nan if exc.t is None else float(exc.t)
-                continue
-            values = run.metrics.to_dict()
-            for name in LOOP_METRIC_NAMES:
-                metrics[name][i] = np.nan if values[name] is None else float(values[name])
-    meta = {"duration": float(duration), "dt": float(dt), "runs": n, "setpoint": setpoint}
-    meta["disturbance"] = None if disturbance is None else disturbance.describe()
-    return BatchResult(p, names, metrics, diverged, tuple(reasons), at, (None,) * n, meta=meta)
+            runs.record(a + j, partial(prep.finish, traj[:, j * steps : (j + 1) * steps], rows[j]))

@@ -22,6 +22,7 @@ states cross their bound and the run raises :class:`~dmeda_ctrl.errors.Divergenc
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -38,7 +39,7 @@ from .loop_checks import check_run
 from .loop_run import InputDisturbance, LoopSimulation, check_times, disturbance_target, loop_result
 from .monitor import MonitorOptions
 
-__all__ = ["simulate_sampled_loop", "samples_per_period"]
+__all__ = ["PreparedSampledRun", "prepare_sampled_loop_run", "simulate_sampled_loop", "samples_per_period"]
 
 #: Relative tolerance of ``period / dt`` being a whole number.
 _DIVIDE_TOLERANCE = 1e-9
@@ -181,6 +182,157 @@ def simulate_sampled_loop(
     DivergenceError
         A non-finite or unbounded state (plant or controller), or a failed fixed-step check.
     """
+    prep = prepare_sampled_loop_run(
+        ml,
+        duration,
+        dt,
+        period,
+        method=method,
+        form=form,
+        delay_samples=delay_samples,
+        setpoint=setpoint,
+        disturbance=disturbance,
+        options=options,
+    )
+    return prep.simulate(np.asarray(ml.p0, dtype=float))
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedSampledRun:
+    """A sampled loop's run built once, for any parameter vector (:func:`prepare_sampled_loop_run`).
+
+    The discrete controller keeps its nominal design (it does not depend on the parameters);
+    only the plant's parameters change from one :meth:`simulate` to the next.
+
+    Attributes
+    ----------
+    ml : ModelLoop
+        The loop.
+    controller : DiscreteController
+        Its discrete controller.
+    run : casadi.Function
+        ``(x_plant0, s0, t_k, p, u) -> (x, s, x_steps, u_c)`` over the K samples (``mapaccum``).
+    held, signals, reference : casadi.Function
+        The held rate and the signals of the checks and the result, ``r(t, u)``.
+    u : ndarray
+        The held loop inputs (the set-point in the reference).
+    r0 : float
+        The operating point's reference (the scale of the checks).
+    samples, steps : int
+        K samples of M integration steps.
+    dt : float
+        The plant's step [s].
+    disturbance : InputDisturbance or None
+        The input disturbance.
+    options : MonitorOptions
+        The checks' settings.
+    """
+
+    ml: Any
+    controller: DiscreteController
+    run: ca.Function
+    held: ca.Function
+    signals: ca.Function
+    reference: ca.Function
+    u: np.ndarray
+    r0: float
+    samples: int
+    steps: int
+    dt: float
+    disturbance: InputDisturbance | None
+    options: MonitorOptions
+
+    def simulate(self, p: np.ndarray) -> LoopSimulation:
+        """One run with the plant's parameters *p*, checked as :func:`simulate_sampled_loop` checks it.
+
+        Parameters
+        ----------
+        p : ndarray (n_p,)
+            The parameter vector.
+
+        Returns
+        -------
+        LoopSimulation
+
+        Raises
+        ------
+        DivergenceError
+            A non-finite or unbounded state (plant or controller), or a failed fixed-step check.
+        """
+        ml, ctrl, u, K, m = self.ml, self.controller, self.u, self.samples, self.steps
+        loop = ml.loop
+        plant = loop.states.group("plant")
+        p = np.asarray(p, dtype=float)
+        x0 = np.asarray(ml.x0, dtype=float)
+        xp0, s0 = x0[: plant.size], ctrl.state_from_observer(x0[plant.size :])
+        t_k = np.arange(K) * float(ctrl.period)
+        _, s_all, x_all, uc = (np.asarray(v, dtype=float) for v in self.run(xp0, s0, t_k[None, :], p, u))
+        n = K * m
+        times = np.arange(n + 1) * self.dt
+        ctrl_states = np.vstack([s0, s_all.T])  # s[k], k = 0 … K
+        cmd = np.append(uc.ravel(), np.nan)
+        y_end, r_end = x_all[plant.index(loop.output), -1], self.reference(times[-1], u)
+        cmd[-1] = float(ctrl.ctrl_step(ctrl_states[-1], y_end, r_end)[0])  # the next sample's command
+        hold = np.minimum(np.arange(n + 1) // m, K)
+        states = np.hstack([np.vstack([xp0, x_all.T]), ctrl_states[hold]])
+        w = np.column_stack([np.tile(u, (n + 1, 1)), cmd[hold]])
+        amplitude = abs(self.disturbance.amplitude) if self.disturbance is not None else 0.0
+        both0 = states[0]
+        scale = np.maximum.reduce(
+            [np.ones_like(both0), np.abs(both0), np.full_like(both0, max(abs(self.r0), abs(u[0]), amplitude))]
+        )
+        names = (*plant.names, *ctrl.states.names)
+        opts = self.options
+        try:
+            probe = check_run(self.held, times, states, p, w, opts.state_bound * scale, names, opts)
+        except DivergenceError as exc:
+            raise _explained(exc, ctrl) from None
+        extra = {
+            "period": float(ctrl.period),
+            "discretisation": ctrl.observer.method,
+            "form": ctrl.observer.form,
+            "delay_samples": ctrl.options.delay_samples,
+            "observer_poles_max": float(np.max(np.abs(ctrl.observer.poles()))),
+        }
+        return loop_result(
+            ml, times, states, self.signals, p, w.T, self.disturbance, probe, state_names=names, extra=extra
+        )
+
+
+def prepare_sampled_loop_run(
+    ml: Any,
+    duration: float,
+    dt: float,
+    period: float,
+    *,
+    method: str = "zoh",
+    form: str = "predictive",
+    delay_samples: int = 0,
+    setpoint: float | None = None,
+    disturbance: InputDisturbance | None = None,
+    options: MonitorOptions | None = None,
+) -> PreparedSampledRun:
+    """The run of :func:`simulate_sampled_loop` built once, to simulate many parameter vectors.
+
+    Every check that needs no integration is made here (the same as
+    :func:`simulate_sampled_loop`'s), so a batch refuses bad settings before any run.
+
+    Parameters
+    ----------
+    ml, duration, dt, period, method, form, delay_samples, setpoint, disturbance, options
+        As :func:`simulate_sampled_loop`.
+
+    Returns
+    -------
+    PreparedSampledRun
+
+    Raises
+    ------
+    ModelError
+        As :func:`simulate_sampled_loop`.
+    LimitError
+        More samples than the ``samples`` limit.
+    """
     check_times(ml, duration, dt)
     if not isinstance(ml.loop, ADRCLoop):
         raise ModelError(f"{ml.name}: --period discretises an ADRC loop's controller; this loop is not one")
@@ -197,36 +349,6 @@ def simulate_sampled_loop(
     r0 = float(u[0])
     if setpoint is not None:
         u[0] = require_finite("--setpoint", setpoint, ModelError)
-    x0, p = np.asarray(ml.x0, dtype=float), np.asarray(ml.p0, dtype=float)
-    xp0, s0 = x0[: plant.size], ctrl.state_from_observer(x0[plant.size :])
     sample, held, signals, ref = _functions(ml, ctrl, disturbance, m, dt)
     run = sample.mapaccum("sampled_loop_run", K, [0, 1], [0, 1])
-    t_k = np.arange(K) * float(period)
-    _, s_all, x_all, uc = (np.asarray(v, dtype=float) for v in run(xp0, s0, t_k[None, :], p, u))
-    n = K * m
-    times = np.arange(n + 1) * dt
-    ctrl_states = np.vstack([s0, s_all.T])  # s[k], k = 0 … K
-    cmd = np.append(uc.ravel(), np.nan)
-    y_end, r_end = x_all[plant.index(loop.output), -1], ref(times[-1], u)
-    cmd[-1] = float(ctrl.ctrl_step(ctrl_states[-1], y_end, r_end)[0])  # the next sample's command
-    hold = np.minimum(np.arange(n + 1) // m, K)
-    states = np.hstack([np.vstack([xp0, x_all.T]), ctrl_states[hold]])
-    w = np.column_stack([np.tile(u, (n + 1, 1)), cmd[hold]])
-    amplitude = abs(disturbance.amplitude) if disturbance is not None else 0.0
-    both0 = states[0]
-    scale = np.maximum.reduce(
-        [np.ones_like(both0), np.abs(both0), np.full_like(both0, max(abs(r0), abs(u[0]), amplitude))]
-    )
-    names = (*plant.names, *ctrl.states.names)
-    try:
-        probe = check_run(held, times, states, p, w, opts.state_bound * scale, names, opts)
-    except DivergenceError as exc:
-        raise _explained(exc, ctrl) from None
-    extra = {
-        "period": float(period),
-        "discretisation": ctrl.observer.method,
-        "form": ctrl.observer.form,
-        "delay_samples": ctrl.options.delay_samples,
-        "observer_poles_max": float(np.max(np.abs(ctrl.observer.poles()))),
-    }
-    return loop_result(ml, times, states, signals, p, w.T, disturbance, probe, state_names=names, extra=extra)
+    return PreparedSampledRun(ml, ctrl, run, held, signals, ref, u, r0, K, m, float(dt), disturbance, opts)

@@ -289,3 +289,76 @@ def test_sweep_model_robot_is_the_robot_sweep(cli, tmp_path):
 
     assert untimed("a") == untimed("b") and len(untimed("a")) > 20
     assert (tmp_path / "a" / "runs.csv").read_bytes() == (tmp_path / "b" / "runs.csv").read_bytes()
+
+
+# --------------------------------------------------------------------------- sweep --model --period
+_MSD = ["--model", f"{PLANTS}:msd", "--output", "pos", "--b0", "1", "--controller-bandwidth", "2"]
+
+
+def test_a_sampled_sweep_run_is_the_track_period_run_exactly(cli, tmp_path):
+    """Every run of ``sweep --period`` is ``track --period`` with the run's parameters: the
+    metrics in runs.csv (written with repr) equal the track's JSON bitwise (tolerance 0)."""
+    common = [*_MSD, "--set", "c=0.5", "--setpoint", "0.5", "--duration", "1", "--dt", "0.01"]
+    sampled = ["--period", "0.02", "--method", "tustin", "--form", "current", "--delay-samples", "1"]
+    proc = cli("sweep", "k=uniform(1,3)", *common, *sampled, "--runs", "2", "--out", str(tmp_path / "s"))
+    assert proc.returncode == 0, proc.stderr
+    meta = json.loads((tmp_path / "s" / "summary.json").read_text())["meta"]
+    assert (meta["period"], meta["discretisation"], meta["form"], meta["delay_samples"]) == (
+        0.02,
+        "tustin",
+        "current",
+        1,
+    )
+    lines = (tmp_path / "s" / "runs.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    metrics = ("iae", "itae", "final_error", "control_effort", "estimation_error_max")
+    for line in lines[1:]:
+        row = dict(zip(head, line.split(",")))
+        track = cli("track", *common, *sampled, "--set", f"k={row['k']}", "--json")
+        assert track.returncode == 0, track.stderr
+        data = json.loads(track.stdout)
+        for name in metrics:
+            assert float(row[name]) == data[name], name
+    # and the continuous sweep differs (the sampled path was taken)
+    cont = cli("sweep", "k=uniform(1,3)", *common, "--runs", "2", "--out", str(tmp_path / "c"))
+    assert cont.returncode == 0, cont.stderr
+    assert (tmp_path / "c" / "runs.csv").read_text() != (tmp_path / "s" / "runs.csv").read_text()
+
+
+def test_a_period_the_sampled_loop_diverges_at_is_reported_as_diverged(cli, tmp_path):
+    """A forward-Euler ESO at w_o T = 3 (|pole| 2): every run diverges, exit 0 with the
+    sweep's one stderr line, summary.json lists each run with the observer's hint."""
+    proc = cli(
+        "sweep", "k=uniform(1,3)", *_MSD, "--setpoint", "0.5", "--duration", "6", "--dt", "0.01",
+        "--period", "0.3", "--method", "euler", "--runs", "2", "--out", str(tmp_path / "d"),
+    )  # fmt: skip
+    assert proc.returncode == 0
+    assert proc.stderr.strip() == "dmeda sweep: 2 run(s) diverged (listed in summary.json)"
+    s = json.loads((tmp_path / "d" / "summary.json").read_text())
+    assert s["diverged"] == 2 and s["metrics"]["iae"]["n"] == 0
+    assert all("the discrete observer is unstable" in r["reason"] for r in s["diverged_runs"])
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--period", "-1"], "--period must be > 0"),
+        (["--period", "nan"], "--period must be finite"),
+        (["--period", "0.015"], "--dt 0.01 s must divide --period 0.015 s"),
+        (["--period", "0.02", "--delay-samples", "99"], "delay_samples"),
+        (["--form", "current"], "--form is an option of the discrete controller: it needs --period T"),
+        (["--method", "euler"], "--method euler discretises the controller: it needs --period T"),
+    ],
+)
+def test_sweep_period_bad_values_exit_2_with_one_line(cli, tmp_path, extra, message):
+    args = ["sweep", "k=uniform(1,3)", *_MSD, "--duration", "1", "--dt", "0.01", "--runs", "2"]
+    proc = cli(*args, *extra, "--out", str(tmp_path / "x"))
+    err = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(err) == 1 and message in err[0], proc.stderr
+    assert not (tmp_path / "x").exists()
+
+
+def test_the_robot_sweep_refuses_period(cli, tmp_path):
+    proc = cli("sweep", "mass=normal(20,2)", "--period", "0.01", "--out", str(tmp_path / "x"))
+    assert proc.returncode == 2 and "--period is an option of a --model loop's sweep" in proc.stderr
+    assert not (tmp_path / "x").exists()

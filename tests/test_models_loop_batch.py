@@ -78,3 +78,29 @@ def test_bad_input_is_refused():
         simulate_loop_batch(ml, [[1.0, 2.0]], 1.0, 0.01)
     with pytest.raises(ModelError, match="the robot has simulate_batch"):
         simulate_loop_batch(resolve_model("robot"), [[1.0]], 1.0, 0.01)
+
+
+def test_a_sampled_batch_run_is_simulate_sampled_loop_with_its_parameters_bitwise():
+    """With ``period`` run i is :func:`simulate_sampled_loop` of the loop resolved with row i
+    (the discrete controller's nominal design does not depend on m, c, k here: b0, w_c given):
+    every metric bitwise equal (tolerance 0); a divergent row is marked, the others go on."""
+    from dmeda_ctrl.models.sampled_loop import simulate_sampled_loop
+
+    ml = resolve_model(f"{PLANTS}:msd", controller=MSD)
+    dist = InputDisturbance.parse("F:step:0.3")
+    rows = np.array([[1.0, 0.4, 2.0], [1.3, 0.2, 3.5], [1e-4, 0.9, 1.0]])  # m = 1e-4: c/m beyond RK4
+    kw = {"method": "zoh", "form": "current", "delay_samples": 1}
+    b = simulate_loop_batch(ml, rows, 1.0, 0.01, setpoint=0.5, disturbance=dist, period=0.02, **kw)
+    assert b.diverged.tolist() == [False, False, True] and "RK4 is unstable" in str(b.reasons[2])
+    assert b.meta["period"] == 0.02 and b.meta["form"] == "current"
+    for i, (m, c, k) in enumerate(rows[:2]):
+        alone = resolve_model(f"{PLANTS}:msd", controller=MSD, parameters={"m": m, "c": c, "k": k})
+        run = simulate_sampled_loop(alone, 1.0, 0.01, 0.02, setpoint=0.5, disturbance=dist, **kw)
+        ref = run.metrics.to_dict()
+        for name in LOOP_METRIC_NAMES:
+            if ref[name] is None:
+                assert np.isnan(b.metrics[name][i]), name
+            else:
+                assert b.metrics[name][i] == ref[name], name
+    with pytest.raises(ModelError, match="must divide --period"):
+        simulate_loop_batch(ml, rows, 1.0, 0.01, period=0.015)

@@ -14,6 +14,10 @@ loop's parameters by name (their bounds from its parameter layout), every run is
 ``dmeda track --model`` (``--setpoint``, ``--disturbance NAME:KIND:AMPLITUDE[:PERIOD]``) and
 the metrics are its (``iae``, ``overshoot_percent``, ``settling_time_s``, ...); the robot's own
 options (``--reference``, ``--controller``, ``--noise`` ...) are options of the robot model.
+With ``--period T`` (``--method zoh|tustin|euler``, ``--form``, ``--delay-samples``) every run
+of a ``--model`` loop is ``dmeda track --model … --period T``'s: the ADRC controller discretised
+and held between samples on the continuous plant; a run the sampled loop makes diverge is
+counted and listed as diverged like any other.
 """
 
 from __future__ import annotations
@@ -29,11 +33,13 @@ from . import config_from_args
 from .model_options import (
     RobotOption,
     add_model_arguments,
+    add_period_arguments,
     check_robot_options,
     is_robot_args,
     model_from_args,
     model_request,
 )
+from .track_model import check_period_args
 
 #: The robot's disturbances (``--disturbance``), and its default.
 _ROBOT_DISTURBANCES = ("none", "constant", "square")
@@ -115,6 +121,12 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"simulated time per run [s] (default {_ROBOT_DURATION:g} for the robot, {_MODEL_DURATION:g} for a --model)",
     )
     parser.add_argument("--dt", type=float, default=1e-3, help="fixed RK4 step [s] (default 1e-3)")
+    add_period_arguments(
+        parser,
+        "--model: run every run's ADRC controller discretely at sample period T [s], held between "
+        "samples (ZOH) on the continuous plant, as track --period; --dt must divide T",
+        "with --period: the controller's discretisation zoh (default), tustin or euler",
+    )
     parser.add_argument(
         "--noise", type=float, default=0.0, metavar="FRACTION", help="robot: measurement noise", **robot
     )
@@ -181,7 +193,13 @@ def _add_study_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _check(args: argparse.Namespace) -> None:
     check_robot_options(args)
+    check_period_args(args)
     robot = is_robot_args(args)
+    if robot and args.period is not None:
+        raise ConfigError(
+            "--period is an option of a --model loop's sweep (its discrete ADRC controller); the robot's "
+            "sweep runs the continuous DME-DA (dmeda track --period runs its discrete one)"
+        )
     if args.duration is None:
         args.duration = _ROBOT_DURATION if robot else _MODEL_DURATION
     if robot:
@@ -254,6 +272,10 @@ def _model_spec(args: argparse.Namespace):
         req["trim"],
         args.setpoint,
         args.disturbance,
+        args.period,
+        args.method or "zoh",
+        args.form or "predictive",
+        args.delay_samples or 0,
     )
 
 
