@@ -26,11 +26,13 @@ over threads) by an executor: ``serial``, ``thread``, ``process`` (a local proce
 ``dask`` (a ``dask.distributed`` scheduler address, or a ``Client``).  Only metrics are kept per
 run (bounded memory).  :func:`worst_case_search` maximises a metric over the parameter box
 with a continuous optimiser of :mod:`dmeda_ctrl.optim`.
+
+The design (names, bounds, samples) is :mod:`.robustness_design`, the result
+:mod:`.robustness_result`; their names are re-exported here.
 """
 
 from __future__ import annotations
 
-import difflib
 import math
 import threading
 import time
@@ -39,7 +41,6 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy.stats import qmc
 
 from dmeda_ctrl.config import Config, default_config
 from dmeda_ctrl.errors import ConfigError
@@ -51,7 +52,16 @@ from dmeda_ctrl.optim import minimize
 from dmeda_ctrl.options import require_int, require_positive
 from dmeda_ctrl.rng import make_rng
 
-from .distributions import DISTRIBUTIONS, Distribution, parse_distribution, parse_distribution_list
+from .distributions import DISTRIBUTIONS, Distribution, parse_distribution
+from .robustness_design import (
+    SAMPLINGS,
+    _check_names,
+    check_metric,
+    parameter_bounds,
+    parse_distributions,
+    sample_parameters,
+)
+from .robustness_result import RobustnessResult, WorstCase
 from .robustness_tasks import EXECUTORS, TASK_RUNS, LoopRecipe, check_executor, evaluate_study
 
 __all__ = [
@@ -73,99 +83,11 @@ __all__ = [
     "sweep_benchmark",
 ]
 
-SAMPLINGS = ("lhs", "sobol", "random")
-
-
-def parse_distributions(specs: Sequence[str], loop: ClosedLoop | None = None) -> dict[str, Distribution]:
-    """Parse ``NAME=KIND(A,B)`` specifications; names are checked against *loop*'s parameters.
-
-    Parameters
-    ----------
-    specs : sequence of str
-        The specifications (:mod:`.distributions`).
-    loop : ClosedLoop, optional
-        Closed loop whose ``parameters`` layout must contain each name; each distribution
-        must stay within its parameter's physical bounds (a ``truncnormal`` is truncated
-        to them).
-
-    Returns
-    -------
-    dict
-        Name -> Distribution (in the given order).
-    """
-    out = parse_distribution_list(specs)
-    if loop is not None:
-        out = _check_names(loop, out)
-    return out
-
-
-def _check_names(loop: ClosedLoop, dists: Mapping[str, Distribution]) -> dict[str, Distribution]:
-    """The distributions for *loop*: every name is one of its parameters, no ``scale``
-    multiplies a nominal value of 0 (it would vary nothing: every run would get 0), and each
-    stays within its parameter's physical bounds (:meth:`Distribution.bounded`: a
-    ``truncnormal`` is truncated to them, a distribution leaving them is refused)."""
-    valid = list(loop.parameter_names)
-    out: dict[str, Distribution] = {}
-    for name, dist in dists.items():
-        if name not in valid:
-            close = difflib.get_close_matches(name, valid, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ConfigError(f"unknown parameter {name!r}{hint} valid: {', '.join(valid)}")
-        nominal = float(loop.p0[loop.parameters.index(name)])
-        if dist.kind == "scale" and nominal == 0.0:
-            raise ConfigError(
-                f"{name}={dist}: the nominal {name} of this loop is 0, so a scale varies nothing; "
-                "give its values, e.g. uniform(low,high)"
-            )
-        sig = loop.parameters.signal(name)
-        out[name] = dist.bounded(name, sig.minimum, sig.maximum, nominal, sig.unit)
-    return out
-
-
-def parameter_bounds(loop: ClosedLoop, names: Sequence[str]) -> dict[str, tuple[float | None, float | None]]:
-    """The physical bounds ``(minimum, maximum)`` of parameters of *loop* (None: unbounded).
-
-    Parameters
-    ----------
-    loop : ClosedLoop
-        The closed loop.
-    names : sequence of str
-        Parameter names.
-
-    Returns
-    -------
-    dict
-        Name -> ``(minimum, maximum)``.
-    """
-    return {n: (loop.parameters.signal(n).minimum, loop.parameters.signal(n).maximum) for n in names}
-
 
 def _check_span(spec: LoopRecipe, duration: float) -> None:
     span = getattr(spec, "reference_span", None)
     if span is not None and duration > span:
         raise ConfigError(f"runs of {duration:g} s exceed the loop's reference_span of {span:g} s")
-
-
-def check_metric(spec: LoopRecipe, metric: str) -> None:
-    """Refuse a metric the runs of *spec* do not have ("did you mean").
-
-    Parameters
-    ----------
-    spec : LoopRecipe
-        The study's recipe (its ``metric_names``).
-    metric : str
-        The ranking / worst-case metric.
-
-    Raises
-    ------
-    ConfigError
-        An unknown metric.
-    """
-    names = tuple(spec.metric_names)
-    if metric not in names:
-        close = difflib.get_close_matches(metric, names, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ConfigError(f"unknown metric {metric!r}{hint} valid: {', '.join(names)}")
 
 
 _LOOPS: dict[LoopSpec, ClosedLoop] = {}
@@ -276,206 +198,6 @@ class LoopSpec:
             with _LOOPS_LOCK:
                 _LOOPS[self] = loop
         return loop
-
-
-def sample_parameters(
-    loop: ClosedLoop,
-    distributions: Mapping[str, Distribution],
-    runs: int,
-    sampling: str = "lhs",
-    rng: np.random.Generator | int | None = None,
-) -> np.ndarray:
-    """Parameter matrix ``runs × n_p``: the nominal values with the varied ones sampled.
-
-    Parameters
-    ----------
-    loop : ClosedLoop
-        The closed loop (nominal values and names).
-    distributions : mapping
-        Name -> Distribution.
-    runs : int
-        Number of parameter sets.
-    sampling : {"lhs", "sobol", "random"}
-        Design of the uniform samples (``"sobol"``: *runs* a power of 2).
-    rng : Generator or int, optional
-        The study's generator.
-
-    Returns
-    -------
-    ndarray (runs, n_p)
-        One row per run, columns in the loop's parameter order.
-
-    Raises
-    ------
-    ConfigError
-        Unknown names or sampling, or ``"sobol"`` with *runs* not a power of 2.
-
-    See Also
-    --------
-    robustness_study : Runs the samples.
-    """
-    if sampling not in SAMPLINGS:
-        close = difflib.get_close_matches(str(sampling), SAMPLINGS, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ConfigError(f"unknown sampling {sampling!r}{hint} valid: {', '.join(SAMPLINGS)}")
-    distributions = _check_names(loop, distributions)
-    gen = make_rng(rng)
-    d = len(distributions)
-    if sampling == "lhs":
-        u = qmc.LatinHypercube(d, rng=gen).random(runs)
-    elif sampling == "sobol":
-        if runs & (runs - 1):  # scipy would warn that the design loses its balance properties
-            lo = 1 << (runs.bit_length() - 1)
-            raise ConfigError(
-                f"sampling 'sobol' needs a power of 2 runs (its balance properties hold only then), "
-                f"got {runs}: use {lo} or {2 * lo} runs, or sampling 'lhs'"
-            )
-        u = qmc.Sobol(d, scramble=True, rng=gen).random(runs)
-    else:
-        u = gen.random((runs, d))
-    p = np.tile(loop.p0, (runs, 1))
-    for j, (name, dist) in enumerate(distributions.items()):
-        i = loop.parameters.index(name)
-        p[:, i] = dist.values(u[:, j], float(loop.p0[i]))
-    return p
-
-
-@dataclass(frozen=True)
-class WorstCase:
-    """The worst parameter set a search found.
-
-    Attributes
-    ----------
-    metric : str
-        The maximised metric.
-    value : float
-        Its value there (``inf`` when the run diverged).
-    parameters : dict
-        Name -> value of the varied parameters.
-    diverged : bool
-        The worst run diverged.
-    reason : str or None
-        Its divergence message.
-    evaluations : int
-        Simulations used.
-    algorithm : str
-        The optimiser.
-    """
-
-    metric: str
-    value: float
-    parameters: dict[str, float]
-    diverged: bool
-    reason: str | None
-    evaluations: int
-    algorithm: str
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain dict.
-
-        Returns
-        -------
-        dict
-            The metric, its worst value and the parameters where it occurs, whether that run
-            diverged, the simulations used and the optimiser (JSON-ready).
-        """
-        return dict(self.__dict__)
-
-
-@dataclass(frozen=True, eq=False)
-class RobustnessResult:
-    """Outcome of a Monte Carlo study.
-
-    Attributes
-    ----------
-    batch : BatchResult
-        Parameters, metrics and divergence of every run.
-    distributions : dict
-        Name -> Distribution of the varied parameters.
-    sampling : str
-        The design.
-    seed : int or None
-        The study's seed.
-    worst_case : WorstCase or None
-        Result of :func:`worst_case_search`, if run.
-    meta : dict
-        Duration, dt, executor, wall time, runs per second, ...
-    bounds : dict
-        Name -> physical bounds ``(minimum, maximum)`` of the varied parameters (None:
-        unbounded on that side).
-    """
-
-    batch: BatchResult
-    distributions: dict[str, Distribution]
-    sampling: str
-    seed: int | None
-    worst_case: WorstCase | None = None
-    meta: dict[str, Any] = field(default_factory=dict)
-    bounds: dict[str, tuple[float | None, float | None]] = field(default_factory=dict)
-
-    def summary(self, metrics: Sequence[str] | None = None) -> dict[str, Any]:
-        """Statistics over the runs that did not diverge, and the diverged runs.
-
-        Parameters
-        ----------
-        metrics : sequence of str, optional
-            Metrics to summarise (default: every metric of the runs).
-
-        Returns
-        -------
-        dict
-            ``runs``, ``diverged``, ``diverged_share``, ``metrics`` (name -> mean, p50,
-            p95, max, finite count), ``diverged_runs`` (index, parameters, reason),
-            ``distributions``, ``parameter_bounds`` (name -> ``[minimum, maximum]``, None:
-            unbounded) and ``truncated`` (name -> ``low``, ``high`` and the kept share of
-            the normal's probability, for each ``truncnormal``).
-        """
-        b = self.batch
-        ok = ~b.diverged
-        stats = {}
-        for name in tuple(b.metrics) if metrics is None else metrics:
-            v = b.metric(name)[ok]
-            v = v[np.isfinite(v)]
-            stats[name] = (
-                {
-                    "mean": float(v.mean()),
-                    "p50": float(np.percentile(v, 50)),
-                    "p95": float(np.percentile(v, 95)),
-                    "max": float(v.max()),
-                    "n": int(v.size),
-                }
-                if v.size
-                else {"mean": None, "p50": None, "p95": None, "max": None, "n": 0}
-            )
-        varied = list(self.distributions)
-        idx = [b.parameter_names.index(n) for n in varied]
-        failed = [
-            {
-                "run": int(i),
-                "parameters": {n: float(b.parameters[i, j]) for n, j in zip(varied, idx)},
-                "reason": b.reasons[i],
-            }
-            for i in np.flatnonzero(b.diverged)
-        ]
-        n = len(b)
-        return {
-            "runs": n,
-            "diverged": int(b.diverged.sum()),
-            "diverged_share": float(b.diverged.sum() / n) if n else 0.0,
-            "metrics": stats,
-            "diverged_runs": failed,
-            "distributions": {k: str(v) for k, v in self.distributions.items()},
-            "parameter_bounds": {k: list(v) for k, v in self.bounds.items()},
-            "truncated": {
-                k: {"low": v.low, "high": v.high, "kept_probability": v.kept_probability()}
-                for k, v in self.distributions.items()
-                if v.kind == "truncnormal"
-            },
-            "sampling": self.sampling,
-            "seed": self.seed,
-            "worst_case": None if self.worst_case is None else self.worst_case.to_dict(),
-            "meta": dict(self.meta),
-        }
 
 
 def robustness_study(

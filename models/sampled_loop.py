@@ -12,7 +12,7 @@ The plant is the loop's own (``cut`` at the control input, as :mod:`.sampled`), 
 the same fixed ``dt`` as the continuous run (``dt`` must divide T); the disturbance enters
 as in :mod:`.loop_run` (evaluated at the RK4 stages; on the control input it is added to
 what the plant receives, ``u_plant = u[k] + d(t)``).  The result is a
-:class:`~.loop_run.LoopSimulation` on the ``dt`` grid: the plant states, then the
+:class:`~.loop_simulation.LoopSimulation` on the ``dt`` grid: the plant states, then the
 controller's state held between samples (observer ``eso_z1 …``, command history), the
 command held, and the same metrics, checks (:func:`~.loop_checks.check_run`), CSV and plot.
 The estimation error is the held observer state against the true total disturbance.
@@ -34,9 +34,11 @@ from dmeda_ctrl.options import require_finite, require_positive
 
 from .adrc import ADRCLoop
 from .discrete_control import DiscreteController, discretise
+from .input_disturbance import InputDisturbance
 from .integrators import rk4_step
 from .loop_checks import check_run
-from .loop_run import InputDisturbance, LoopSimulation, check_times, disturbance_target, loop_result
+from .loop_run import check_times, disturbance_target
+from .loop_simulation import LoopSimulation, loop_result
 from .monitor import MonitorOptions
 
 __all__ = ["PreparedSampledRun", "prepare_sampled_loop_run", "simulate_sampled_loop", "samples_per_period"]
