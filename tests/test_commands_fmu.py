@@ -460,8 +460,14 @@ def test_export_model_controller_runs_against_the_toolbox_loop(cli, tmp_path):
             ["--model", "cartpole", "--kind", "controller", "--period", "0.01", "--fixed-step", "1e-3"],
             "--fixed-step does not apply with --period",
         ),
-        (["--model", "cartpole", "--kind", "controller", "--period", "0"], "--period must be > 0"),
-        (["--model", "cartpole", "--kind", "controller", "--period", "nan"], "--period must be finite"),
+        (
+            ["--model", "cartpole", "--kind", "controller", "--period", "0"],
+            "argument --period: expected finite number > 0",
+        ),
+        (
+            ["--model", "cartpole", "--kind", "controller", "--period", "nan"],
+            "argument --period: expected finite number > 0",
+        ),
         (
             ["--model", "cartpole", "--kind", "controller", "--form", "current"],
             "--form is an option of the discrete controller: it needs --period T",

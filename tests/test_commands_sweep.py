@@ -342,8 +342,8 @@ def test_a_period_the_sampled_loop_diverges_at_is_reported_as_diverged(cli, tmp_
 @pytest.mark.parametrize(
     "extra, message",
     [
-        (["--period", "-1"], "--period must be > 0"),
-        (["--period", "nan"], "--period must be finite"),
+        (["--period", "-1"], "argument --period: expected finite number > 0"),
+        (["--period", "nan"], "argument --period: expected finite number > 0"),
         (["--period", "0.015"], "--dt 0.01 s must divide --period 0.015 s"),
         (["--period", "0.02", "--delay-samples", "99"], "delay_samples"),
         (["--form", "current"], "--form is an option of the discrete controller: it needs --period T"),

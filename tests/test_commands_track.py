@@ -403,7 +403,7 @@ def test_track_model_period_unstable_euler_observer_exits_1_without_files(cli, t
     "args, message",
     [
         (["--model", "cartpole", "--period", "0.0025"], "--dt 0.001 s must divide --period 0.0025 s"),
-        (["--model", "cartpole", "--period", "-1"], "--period must be > 0"),
+        (["--model", "cartpole", "--period", "-1"], "argument --period: expected finite number > 0"),
         (["--model", "cartpole", "--period", "2"], "shorter than one sample"),
         (["--model", "cartpole", "--period", "0.01", "--method", "cvodes"], "--method cvodes with --period"),
         (["--model", "cartpole", "--method", "euler"], "--method euler discretises the controller"),
@@ -421,7 +421,7 @@ def test_track_model_period_unstable_euler_observer_exits_1_without_files(cli, t
             "--delay is not an option of --period (use --delay-samples N)",
         ),
         (["--period", "0.01", "--no-eso"], "--no-eso is not an option of --period"),
-        (["--period", "0"], "--period must be > 0"),
+        (["--period", "0"], "argument --period: expected finite number > 0"),
         (
             ["--period", "0.5", "--dt", "1e-5"],
             "is 50000 steps of --dt 1e-05 s; the robot's sampled run takes at most",

@@ -11,14 +11,12 @@ import argparse
 import math
 from typing import Any
 
-from ..cli import add_output_file, emit, nonnegative_int, positive_float
+from ..cli import add_output_file, emit, positive_float
 from ..errors import AnalysisError
 from ..models.entry import ModelLoop
+from .model_options import DISCRETISATIONS, add_period_arguments, period_settings
 
 __all__ = ["add_sampled_arguments", "check_sampled_arguments", "sampled_loop", "add_sampling_parser"]
-
-METHODS = ("zoh", "tustin", "euler")
-FORMS = ("predictive", "current")
 
 
 def _num(v: Any, digits: int = 4) -> str:
@@ -36,18 +34,7 @@ def add_sampled_arguments(parser: argparse.ArgumentParser) -> None:
     parser : argparse.ArgumentParser
     """
     g = parser.add_argument_group("sampled-data analysis (a model closed with ADRC)")
-    g.add_argument(
-        "--period",
-        type=positive_float,
-        default=None,
-        metavar="T",
-        help="analyse the sampled loop: discrete controller, ZOH plant, period T [s]",
-    )
-    g.add_argument("--method", choices=METHODS, default=None, help="observer discretisation (default zoh)")
-    g.add_argument("--form", choices=FORMS, default=None, help="observer form (default predictive)")
-    g.add_argument(
-        "--delay-samples", type=nonnegative_int, default=None, metavar="N", help="computation delay [samples]"
-    )
+    add_period_arguments(g, "analyse the sampled loop: discrete controller, ZOH plant, period T [s]", True)
 
 
 def check_sampled_arguments(args: argparse.Namespace, robot: bool) -> bool:
@@ -96,9 +83,8 @@ def sampled_loop(args: argparse.Namespace, ml: ModelLoop) -> None:
     from ..analysis.model_loop import analyse_model_loop
     from ..analysis.sampled_loop import analyse_sampled_loop
 
-    res = analyse_sampled_loop(
-        ml, args.period, args.method or "zoh", args.form or "predictive", args.delay_samples or 0
-    )
+    opts = period_settings(args)
+    res = analyse_sampled_loop(ml, args.period, opts["discretisation"], opts["form"], opts["delay_samples"])
     cont = {c.channel: c for c in analyse_model_loop(ml).channels}
     payload = res.to_dict()
     for name, d in payload["channels"].items():
@@ -150,15 +136,7 @@ def add_sampling_parser(sub: Any, common: Any, add_model_arguments: Any) -> None
         metavar="LO:HI:N",
         help="N log-spaced periods [s] (default: w_o T from 0.01 to 3, 13 points)",
     )
-    p.add_argument(
-        "--method",
-        action="append",
-        choices=METHODS,
-        default=None,
-        help="a method to sweep (repeatable; default all)",
-    )
-    p.add_argument("--form", choices=FORMS, default="predictive", help="observer form (default predictive)")
-    p.add_argument("--delay-samples", type=nonnegative_int, default=0, metavar="N", help="computation delay")
+    add_period_arguments(p, None, True, repeat_method=True)
     p.add_argument(
         "--max-phase-loss",
         type=positive_float,
@@ -186,13 +164,14 @@ def _sampling(args: argparse.Namespace, config: Any) -> None:
     if args.figure:
         _check_figure_format(args.figure)
     periods = None if args.periods is None else [float(t) for t in parse_sweep_range(args.periods)]
+    opts = period_settings(args)
     ml = model_from_args(args)
     sweep = sampling_sweep(
         ml,
         periods,
-        tuple(dict.fromkeys(args.method or METHODS)),
-        args.form,
-        args.delay_samples,
+        tuple(dict.fromkeys(args.method or DISCRETISATIONS)),
+        opts["form"],
+        opts["delay_samples"],
         DEFAULT_MAX_PHASE_LOSS_DEG if args.max_phase_loss is None else args.max_phase_loss,
     )
     payload = sweep.to_dict()

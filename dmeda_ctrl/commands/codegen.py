@@ -28,10 +28,16 @@ import argparse
 import tempfile
 from typing import Any
 
-from ..cli import add_output_folder, emit, finite_float, nonnegative_int, positive_float
+from ..cli import add_output_folder, emit, finite_float, positive_float
 from ..errors import CodegenError, ConfigError, ModelError
 from ..io import check_output_directory
-from .model_options import add_model_arguments, is_robot_args, model_from_args
+from .model_options import (
+    add_model_arguments,
+    add_period_arguments,
+    is_robot_args,
+    model_from_args,
+    period_settings,
+)
 
 HELP = "generate verified C99 code of a discrete controller (the robot's DME-DA, or any --model)"
 
@@ -46,11 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser : argparse.ArgumentParser
         The subcommand's parser.
     """
-    parser.add_argument("--period", required=True, type=positive_float, metavar="T", help="sample period [s]")
-    parser.add_argument("--method", choices=("zoh", "tustin", "euler"), default="zoh", help="default zoh")
-    parser.add_argument(
-        "--form", choices=("predictive", "current"), default="predictive", help="default predictive"
-    )
+    add_period_arguments(parser, "sample period [s]", True, required=True)
     parser.add_argument("--precision", choices=("double", "float"), default="double", help="default double")
     parser.add_argument(
         "--prefix", default="ctrl", help="name prefix of files, functions, macros (default ctrl)"
@@ -66,9 +68,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="NM",
         help="robot (--model robot, the default): clip the wheel torques to +-NM",
-    )
-    parser.add_argument(
-        "--delay-samples", type=nonnegative_int, default=0, metavar="N", help="computation delay [samples]"
     )
     parser.add_argument(
         "--no-anti-windup",
@@ -106,6 +105,8 @@ def _controller(args: argparse.Namespace) -> Any:
     from ..models.discrete_robot import discretise_dme_da
     from . import config_from_args
 
+    opts = period_settings(args)
+    method, form, delay = opts["discretisation"], opts["form"], opts["delay_samples"]
     if is_robot_args(args):
         given = [
             f
@@ -118,11 +119,11 @@ def _controller(args: argparse.Namespace) -> Any:
             )
         return discretise_dme_da(
             args.period,
-            args.method,
-            args.form,
+            method,
+            form,
             config=config_from_args(args),
             torque_limit=args.torque_limit,
-            delay_samples=args.delay_samples,
+            delay_samples=delay,
         )
     if args.torque_limit is not None:
         raise ConfigError(
@@ -131,13 +132,13 @@ def _controller(args: argparse.Namespace) -> Any:
     return discretise(
         model_from_args(args).loop,
         args.period,
-        args.method,
-        args.form,
+        method,
+        form,
         u_min=args.u_min,
         u_max=args.u_max,
         rate_limit=args.rate_limit,
         anti_windup=not args.no_anti_windup,
-        delay_samples=args.delay_samples,
+        delay_samples=delay,
     )
 
 

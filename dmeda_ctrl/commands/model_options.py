@@ -23,14 +23,20 @@ from typing import Any
 
 from ..cli import finite_float, nonnegative_int, positive_float
 from ..errors import ModelError
+from ..models.discrete import FORMS as DISCRETE_FORMS
+from ..models.discrete import METHODS
 from ..models.entry import ModelLoop, model_names, resolve_model
 from ..models.user_model import ControllerSpec, ModelConfig, load_model_config
 from . import config_from_args
 
 __all__ = [
+    "DEFAULT_DISCRETISATION",
+    "DEFAULT_FORM",
     "DISCRETISATIONS",
+    "FORMS",
     "add_model_arguments",
     "add_period_arguments",
+    "period_settings",
     "model_from_args",
     "model_request",
     "controller_from_args",
@@ -40,8 +46,12 @@ __all__ = [
 ]
 
 
-#: ``--method`` values that discretise the controller (``--period``).
-DISCRETISATIONS = ("zoh", "tustin", "euler")
+#: ``--method`` values that discretise the controller (``--period``), and the default.
+DISCRETISATIONS = METHODS
+DEFAULT_DISCRETISATION = "zoh"
+#: ``--form`` values of the discrete observer, and the default.
+FORMS = DISCRETE_FORMS
+DEFAULT_FORM = "predictive"
 
 
 class RobotOption(argparse.Action):
@@ -122,39 +132,94 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_period_arguments(
-    parser: argparse.ArgumentParser, period_help: str, method_help: str | None = None
+    parser: Any,
+    period_help: str | None,
+    method_help: str | bool | None = None,
+    *,
+    required: bool = False,
+    repeat_method: bool = False,
 ) -> None:
-    """Add ``--period T``, ``--form``, ``--delay-samples N`` (and ``--method``) of the discrete controller.
+    """Add ``--period T``, ``--method``, ``--form``, ``--delay-samples N`` of the discrete controller.
 
-    All default to ``None`` (not given), so that a command can refuse them without
-    ``--period`` (:func:`dmeda_ctrl.commands.track_model.check_period_args`).
+    The one definition every command uses (``track``, ``sweep``, ``codegen``, ``analyse loop``,
+    ``analyse sampling``, ``fmu export``, ``fmu cosim``): the same names, types and help, and
+    every default ``None`` (not given), so that a command can refuse them without
+    ``--period`` (:func:`dmeda_ctrl.commands.track_model.check_period_args`);
+    :func:`period_settings` applies the defaults (:data:`DEFAULT_DISCRETISATION`,
+    :data:`DEFAULT_FORM`, delay 0).  A command's own differences are the parameters.
 
     Parameters
     ----------
-    parser : argparse.ArgumentParser
-        A command's parser.
-    period_help : str
-        The help of ``--period`` (what the command does with the period).
-    method_help : str, optional
-        Given: also add ``--method zoh|tustin|euler`` with this help (a command whose
-        ``--method`` means something else too adds its own).
+    parser : argparse.ArgumentParser or argument group
+        Where the options go.
+    period_help : str or None
+        The help of ``--period`` (what the command does with the period); None: no
+        ``--period`` (``analyse sampling`` sweeps the periods).
+    method_help : str or bool, optional
+        Given: also add ``--method zoh|tustin|euler``; True: with the standard help (the
+        controller's discretisation), a string: with that help.  Not given: a command whose
+        ``--method`` means something else too adds its own.
+    required : bool
+        ``--period`` must be given (``codegen``).
+    repeat_method : bool
+        ``--method`` may be repeated: a list of methods (``analyse sampling`` sweeps each).
     """
-    parser.add_argument("--period", type=float, default=None, metavar="T", help=period_help)
-    if method_help is not None:
-        parser.add_argument("--method", choices=DISCRETISATIONS, default=None, help=method_help)
+    # the options that only mean something with --period say so, where --period is optional
+    pre = "with --period: " if period_help is not None and not required else ""
+    if period_help is not None:
+        parser.add_argument(
+            "--period", type=positive_float, required=required, default=None, metavar="T", help=period_help
+        )
+    if method_help is True:
+        method_help = (
+            "a discretisation to sweep (repeatable; default all)"
+            if repeat_method
+            else f"{pre}the controller's discretisation, {DEFAULT_DISCRETISATION} (default), tustin or euler"
+        )
+    if method_help:
+        parser.add_argument(
+            "--method",
+            choices=DISCRETISATIONS,
+            default=None,
+            action="append" if repeat_method else "store",
+            help=method_help,
+        )
     parser.add_argument(
         "--form",
-        choices=("predictive", "current"),
+        choices=FORMS,
         default=None,
-        help="with --period: the discrete observer's form (default predictive)",
+        help=f"{pre}the discrete observer's form, {DEFAULT_FORM} (default) or current",
     )
     parser.add_argument(
         "--delay-samples",
         type=nonnegative_int,
         default=None,
         metavar="N",
-        help="with --period: computation delay of N samples (default 0)",
+        help=f"{pre}computation delay of N samples (default 0)",
     )
+
+
+def period_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The discrete controller's options of :func:`add_period_arguments`, the defaults applied.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed arguments (a ``--method`` that is not a discretisation, e.g. the robot's
+        ``rk4``, counts as not given).
+
+    Returns
+    -------
+    dict
+        ``period`` (None: not given), ``discretisation``, ``form``, ``delay_samples``.
+    """
+    method = getattr(args, "method", None)
+    return {
+        "period": getattr(args, "period", None),
+        "discretisation": method if method in DISCRETISATIONS else DEFAULT_DISCRETISATION,
+        "form": getattr(args, "form", None) or DEFAULT_FORM,
+        "delay_samples": getattr(args, "delay_samples", None) or 0,
+    }
 
 
 def _pairs(items: list[str] | None, what: str) -> dict[str, float]:

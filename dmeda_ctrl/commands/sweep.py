@@ -38,6 +38,7 @@ from .model_options import (
     is_robot_args,
     model_from_args,
     model_request,
+    period_settings,
 )
 from .track_model import check_period_args
 
@@ -125,7 +126,7 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
         parser,
         "--model: run every run's ADRC controller discretely at sample period T [s], held between "
         "samples (ZOH) on the continuous plant, as track --period; --dt must divide T",
-        "with --period: the controller's discretisation zoh (default), tustin or euler",
+        True,
     )
     parser.add_argument(
         "--noise", type=float, default=0.0, metavar="FRACTION", help="robot: measurement noise", **robot
@@ -262,7 +263,7 @@ def _model_spec(args: argparse.Namespace):
     path, sep, func = model.rpartition(":")
     if sep and path.endswith(".py") and os.path.isfile(path):
         model = f"{os.path.abspath(path)}:{func}"
-    req = model_request(args)
+    req, sampled = model_request(args), period_settings(args)
     return ModelLoopSpec(
         model,
         req["controller"],
@@ -272,10 +273,10 @@ def _model_spec(args: argparse.Namespace):
         req["trim"],
         args.setpoint,
         args.disturbance,
-        args.period,
-        args.method or "zoh",
-        args.form or "predictive",
-        args.delay_samples or 0,
+        period=sampled["period"],
+        method=sampled["discretisation"],
+        form=sampled["form"],
+        delay_samples=sampled["delay_samples"],
     )
 
 

@@ -40,6 +40,7 @@ from .model_options import (
     add_period_arguments,
     is_robot_args,
     model_from_args,
+    period_settings,
 )
 from .track_model import check_period_args, run_model
 from .track_model import diverged as _diverged
@@ -429,7 +430,8 @@ def _run_robot_sampled(args: argparse.Namespace) -> int:
     _check_robot_period_args(args)
     if args.disturbance is None:
         args.disturbance = _ROBOT_DISTURBANCE
-    method = args.method or "zoh"
+    sampled = period_settings(args)
+    method = sampled["discretisation"]
     args.method = "rk4"  # the plant's integrator, for the shared checks and settings
     _check_args(args)
     start = time.perf_counter()
@@ -442,13 +444,7 @@ def _run_robot_sampled(args: argparse.Namespace) -> int:
         )
     loop = _loop(args, config, reference)
     settings = _settings(args, config, reference, duration)
-    settings.update(
-        period=args.period,
-        discretisation=method,
-        form=args.form or "predictive",
-        delay_samples=args.delay_samples or 0,
-        torque_limit=args.torque_limit,
-    )
+    settings.update(sampled, torque_limit=args.torque_limit)
     ctrl = discretise_dme_da(
         args.period,
         method,

@@ -17,7 +17,7 @@ from typing import Any
 
 from ..cli import emit
 from ..errors import ConfigError, DivergenceError
-from .model_options import DISCRETISATIONS, check_robot_options, model_from_args
+from .model_options import DISCRETISATIONS, check_robot_options, model_from_args, period_settings
 
 __all__ = ["DISCRETISATIONS", "check_period_args", "diverged", "finite", "run_model"]
 
@@ -176,12 +176,7 @@ def run_model(args: argparse.Namespace) -> int:
         model=ml.name, setpoint=args.setpoint, disturbance=args.disturbance, duration=duration, dt=args.dt
     )
     if args.period is not None:
-        settings.update(
-            period=args.period,
-            discretisation=args.method or "zoh",
-            form=args.form or "predictive",
-            delay_samples=args.delay_samples or 0,
-        )
+        settings.update(period_settings(args))
     try:
         if args.period is None:
             result = simulate_loop(ml, duration, args.dt, setpoint=args.setpoint, disturbance=disturbance)
