@@ -214,12 +214,21 @@ class ModelLoopSpec:
         ModelError
             Naming the problem.
         """
-        ml, kw = self.build().ml, {"setpoint": self.setpoint, "disturbance": self.input_disturbance()}
+        ml, dist = self.build().ml, self.input_disturbance()
         if self.period is None:
-            prepare_loop_run(ml, duration, dt, **kw)
+            prepare_loop_run(ml, duration, dt, setpoint=self.setpoint, disturbance=dist)
         else:
-            sampled = self.sampled()
-            prepare_sampled_loop_run(ml, duration, dt, sampled.pop("period"), **sampled, **kw)
+            prepare_sampled_loop_run(
+                ml,
+                duration,
+                dt,
+                self.period,
+                method=self.method,
+                form=self.form,
+                delay_samples=self.delay_samples,
+                setpoint=self.setpoint,
+                disturbance=dist,
+            )
 
     def describe(self) -> dict[str, Any]:
         """The study's settings of this loop (``meta`` of the summary).
@@ -254,18 +263,25 @@ class ModelLoopSpec:
         """
         import dataclasses
 
-        ml, sampled = self.build().ml, self.sampled()
-        kw = {"setpoint": self.setpoint, "disturbance": self.input_disturbance()}
+        ml, dist = self.build().ml, self.input_disturbance()
         out = []
         for i in order:
             one = dataclasses.replace(ml, p0=batch.parameters[i].copy())
             try:
-                if sampled:
-                    period = sampled["period"]
-                    rest = {k: v for k, v in sampled.items() if k != "period"}
-                    res = simulate_sampled_loop(one, duration, dt, period, **rest, **kw)
+                if self.period is None:
+                    res = simulate_loop(one, duration, dt, setpoint=self.setpoint, disturbance=dist)
                 else:
-                    res = simulate_loop(one, duration, dt, **kw)
+                    res = simulate_sampled_loop(
+                        one,
+                        duration,
+                        dt,
+                        self.period,
+                        method=self.method,
+                        form=self.form,
+                        delay_samples=self.delay_samples,
+                        setpoint=self.setpoint,
+                        disturbance=dist,
+                    )
             except DivergenceError:
                 continue
             out.append((i, res))

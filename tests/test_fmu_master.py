@@ -491,3 +491,81 @@ def test_a_centre_of_mass_offset_the_fmu_would_ignore_is_refused():
     loop = build_closed_loop("line", cfg)
     with pytest.raises(FMUInputError, match=r"com_offset = 0.05: the master does not set it"):
         cosimulate("no-such-plant.fmu", loop, duration=0.1, step=0.01)
+
+
+# --------------------------------------------------------------------------- the discrete controller
+@pytest.mark.parametrize("fmi, substeps", [(3, 4), (2, 4), (3, 1)])
+def test_a_discrete_controller_cosimulated_equals_the_sampled_robot_run(fmi, substeps):
+    """``controller=`` a discrete DME-DA (T = 4 ms, Tustin, current form, one sample of delay):
+    at every sample the co-simulated plant, observer and torques equal
+    :func:`simulate_sampled_robot` (``track --period``'s run) with its plant RK4 at T / substeps.
+    ME plant: the master's RK4 at ``me_step`` = T / substeps; CS plant (FMI 2): its own RK4 at
+    1 ms (so substeps 4).  The same arithmetic in C and in CasADi: 1e-11 (measured 5e-14 in
+    the states, 2e-13 N·m in the torques); the metrics to 1e-9 relative."""
+    from dmeda_ctrl.models.discrete_robot import discretise_dme_da
+    from dmeda_ctrl.models.sampled_robot import sampled_robot_result, simulate_sampled_robot
+
+    loop = cache.closed_loop("circle")
+    T = 4e-3
+    ctrl = discretise_dme_da(T, "tustin", "current", config=loop.config, delay_samples=1)
+    res = cosimulate(cache.plant_fmu(fmi), loop, duration=1.0, step=T, controller=ctrl, me_step=T / substeps)
+    run = simulate_sampled_robot(loop, ctrl, 1.0, substeps=substeps)
+    nat = sampled_robot_result(loop, ctrl, run, {})
+    assert res.t.shape == nat.t.shape and np.allclose(res.t, nat.t, rtol=0, atol=1e-12)
+    assert np.max(np.abs(res.states - nat.states)) < 1e-11
+    assert np.max(np.abs(res.torques - nat.torques)) < 1e-11
+    assert res.metrics.position_error_max == pytest.approx(nat.metrics.position_error_max, rel=1e-9)
+    m = res.meta
+    assert (m["period"], m["discretisation"], m["form"], m["delay_samples"], m["steps_per_sample"]) == (
+        T,
+        "tustin",
+        "current",
+        1,
+        1,
+    )
+
+
+def test_a_discrete_controller_samples_every_t_over_step_points_and_holds():
+    """Communication step T / 4: the torques change only at the samples, between them held; at
+    the samples the run is the one at step T (ME plant at the same 1 ms RK4): 1e-11."""
+    from dmeda_ctrl.models.discrete_robot import discretise_dme_da
+
+    loop = cache.closed_loop("line")
+    T = 4e-3
+    ctrl = discretise_dme_da(T, config=loop.config)
+    fine = cosimulate(cache.plant_fmu(3), loop, duration=0.4, step=T / 4, controller=ctrl, me_step=1e-3)
+    coarse = cosimulate(cache.plant_fmu(3), loop, duration=0.4, step=T, controller=ctrl, me_step=1e-3)
+    assert fine.meta["steps_per_sample"] == 4 and fine.t.size == 4 * (coarse.t.size - 1) + 1
+    tau = fine.torques[:-1].reshape(-1, 4, 2)
+    assert np.array_equal(tau, np.repeat(tau[:, :1], 4, axis=1))  # held between samples
+    assert not np.array_equal(tau[0, 0], tau[1, 0])  # and they change at the samples
+    assert np.max(np.abs(fine.states[::4] - coarse.states)) < 1e-11
+    assert np.max(np.abs(fine.torques[::4] - coarse.torques)) < 1e-11
+
+
+def test_a_discrete_controller_is_refused_where_it_cannot_run():
+    from dmeda_ctrl.models.discrete_robot import discretise_dme_da
+
+    loop = cache.closed_loop("line")
+    ctrl = discretise_dme_da(4e-3, config=loop.config)
+    fmu = cache.plant_fmu(3)
+    with pytest.raises(FMUInputError, match=r"the communication step 0\.003 s must divide --period 0\.004 s"):
+        cosimulate(fmu, loop, duration=0.1, step=3e-3, controller=ctrl)
+    with pytest.raises(FMUInputError, match="must divide"):
+        cosimulate(fmu, loop, duration=0.1, step=8e-3, controller=ctrl)
+    with pytest.raises(FMUInputError, match="coupling 'zoh', not 'stage'"):
+        cosimulate(fmu, loop, duration=0.1, step=4e-3, coupling="stage", controller=ctrl)
+    with pytest.raises(FMUInputError, match="controller must be a DiscreteDmeDa"):
+        cosimulate(fmu, loop, duration=0.1, step=4e-3, controller="zoh")
+
+
+def test_a_discrete_controller_that_destabilises_the_loop_is_a_divergence_error():
+    """A forward-Euler ESO at T = 0.1 s (|pole| > 1): DivergenceError, not a result."""
+    from dmeda_ctrl.errors import DivergenceError
+    from dmeda_ctrl.models.discrete_robot import discretise_dme_da
+
+    loop = cache.closed_loop("line")
+    ctrl = discretise_dme_da(0.1, "euler", config=loop.config)
+    assert not ctrl.observer.is_stable
+    with pytest.raises(DivergenceError, match="diverged at t = "):
+        cosimulate(cache.plant_fmu(3), loop, duration=1.0, step=0.1, controller=ctrl, me_step=1e-3)

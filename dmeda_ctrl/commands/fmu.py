@@ -14,6 +14,7 @@
                                 [--tolerance TOL] [--timeout S] [--set NAME=VALUE ...] [--csv F] [--json]
     dmeda fmu cosim FILE.fmu [--duration T] [--step H] [--reference ...] [--map NAME=FMUNAME ...]
                              [--solver rk4|cvode] [--tolerance TOL] [--me-step H] [--timeout S] [--json]
+                             [--period T [--method zoh|tustin|euler] [--form ...] [--delay-samples N]]
     dmeda fmu cosim --system FILE.toml|.ssd|.ssp [--duration T] [--step H] [--order ...] [--csv F] [--json]
 """
 
@@ -26,6 +27,7 @@ from typing import Any
 from ..cli import ArgumentParser, _common_options, emit, nonnegative_float, positive_float
 from ..errors import FMUInputError
 from . import config_from_args
+from .fmu_cosim import compare_native, discrete_controller
 from .model_options import (
     RobotOption,
     add_model_arguments,
@@ -190,6 +192,12 @@ def _cosim_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument("--disturbance", choices=("constant", "none", "square"), default="constant")
     p.add_argument("--coupling", choices=("zoh", "stage"), default="zoh")
     p.add_argument("--interface", choices=("auto", "ME", "CS"), default="auto")
+    add_period_arguments(
+        p,
+        "plant mode: run the discrete DME-DA controller at sample period T [s], held between samples "
+        "(as dmeda track --period); --step must divide T (default step T)",
+        True,
+    )
     # None = not given: --system refuses the plant-mode options given to it; the plant mode
     # applies the defaults (circle, constant, auto) itself
     p.set_defaults(reference=None, disturbance=None, interface=None)
@@ -522,22 +530,24 @@ def _check_plant_solver(args: argparse.Namespace, step: float) -> None:
 
 
 def _cosim(args: argparse.Namespace, config: Any) -> int:
-    import numpy as np
-
     from ..fmu.export import build_closed_loop
     from ..fmu.master import cosimulate
 
+    if args.system and args.period is not None:
+        raise FMUInputError("--period applies to the plant mode (dmeda fmu cosim FILE.fmu), not to --system")
     if args.system:
         return _system(args, config)
     if not args.fmu:
         raise FMUInputError("give a plant FMU or --system FILE")
+    check_period_args(args)
     if args.record:
         raise FMUInputError("--record applies to --system (the plant mode records the robot's states)")
     mapping = _pairs(args.map, "--map")
     duration = 10.0 if args.duration is None else args.duration
-    step = 1e-3 if args.step is None else args.step
+    step = (1e-3 if args.period is None else args.period) if args.step is None else args.step
     _check_plant_solver(args, step)
     loop = build_closed_loop(args.reference or "circle", config, args.disturbance or "constant")
+    ctrl = discrete_controller(args, config, step)
     res = cosimulate(
         args.fmu,
         loop,
@@ -551,18 +561,11 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
         tolerance=1e-6 if args.tolerance is None else args.tolerance,
         me_step=args.me_step,
         timeout=args.timeout or None,
+        controller=ctrl,
     )
     payload = res.to_dict()
     if args.compare:
-        from ..models.simulate import simulate
-
-        nat = simulate(loop, res.t[-1] - res.t[0], step, method="rk4")
-        n = min(nat.t.size, res.t.size)
-        # the points both runs have: the native fixed-step run does not shorten its last step
-        same = np.abs(nat.t[:n] - res.t[:n]) <= 1e-9 * step
-        d = nat.states[:n][same] - res.states[:n][same]
-        payload["native_max_position_difference"] = float(np.max(np.hypot(d[:, 0], d[:, 1])))
-        payload["native_position_error_max"] = nat.metrics.position_error_max
+        payload.update(compare_native(loop, ctrl, res, step, args.me_step))
     if args.csv:
         _write_csv(args.csv, dict(res.columns()))
     m = res.metrics
@@ -572,7 +575,14 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
         lambda: (
             f"{args.fmu}: co-simulated {res.meta['steps']} steps of h = {step:g} s "
             f"({res.meta['interface']}, {res.meta['coupling']}), {res.meta['steps_per_second']:.0f} steps/s\n"
-            f"position_error_max = {m.position_error_max:.6g} m, "
+            + (
+                ""
+                if ctrl is None
+                else f"discrete DME-DA: {res.meta['discretisation']} {res.meta['form']} ESO at T = "
+                f"{res.meta['period']:g} s (every {res.meta['steps_per_sample']} steps), delay "
+                f"{res.meta['delay_samples']} samples\n"
+            )
+            + f"position_error_max = {m.position_error_max:.6g} m, "
             f"steady_position_error_max = {m.steady_position_error_max:.6g} m"
             + (
                 f"\nmax position difference to native = {payload['native_max_position_difference']:.3g} m"

@@ -19,6 +19,13 @@ Coupling
     Monolithic RK4 over (FMU states, controller states) with the controller evaluated at
     every RK4 stage: agrees with the native RK4 closed loop to round-off.
 
+With a discrete controller (``controller=``, a
+:class:`~dmeda_ctrl.models.discrete_robot.DiscreteDmeDa` of period T) the controller block is
+that controller (:func:`~.sampled_block.sampled_controller_block`): it samples the plant at
+every ``T / step``-th communication point and holds its torques in between, as
+``dmeda track --period T`` runs it against the toolbox's own plant (``"zoh"`` coupling only;
+the communication step must divide T).
+
 Variable names are mapped by name (:data:`CANONICAL_NAMES` -> FMU names), so third-party
 FMUs with other names can be driven: ``mapping={"x": "pos_x", "tau_r": "torque_right"}``.
 """
@@ -42,6 +49,7 @@ from dmeda_ctrl.options import require_positive
 from .blocks import FMUBlock
 from .native import NativeBlock, SignalBlock
 from .results import SystemResult
+from .sampled_block import sampled_controller_block
 from .system import System, SystemOptions
 
 __all__ = [
@@ -230,6 +238,7 @@ def cosimulate(
     tolerance: float = 1e-6,
     me_step: float | None = None,
     timeout: float | None = None,
+    controller: Any = None,
 ) -> SimulationResult:
     """Co-simulate the DME-DA controller (a native block) with a plant FMU.
 
@@ -271,6 +280,12 @@ def cosimulate(
         RK4 sub-step of an ME plant [s] (default: the communication step).
     timeout : float, optional
         Wall-time limit of the run [s]: :class:`~dmeda_ctrl.errors.SimulationError` beyond.
+    controller : DiscreteDmeDa, optional
+        Run this discrete controller (period T, held between samples) instead of the
+        loop's continuous one (module docstring): ``coupling="zoh"``, *step* dividing T,
+        the DME-DA loop.  The result's controller states are the discrete observer's
+        (the loop's ESO columns), its ``meta`` adds ``period``, ``discretisation``,
+        ``form``, ``delay_samples`` and ``steps_per_sample``.
 
     Returns
     -------
@@ -301,24 +316,64 @@ def cosimulate(
     'zoh'
     """
     duration, step, loop, x0, p = _inputs(duration, step, coupling, loop, reference, config, x0, p)
+    ctrl = _controller(loop, controller, coupling, step, x0, p)
     names = resolve_mapping(mapping)
     options = SystemOptions(
         order=order, coupling=coupling, solver=solver, tolerance=tolerance, me_step=me_step, timeout=timeout
     )
     res, plant, param_names, skipped = _run_plant(
-        fmu_path, interface, loop, names, x0, p, mapping, options, duration, step
+        fmu_path, interface, loop, names, x0, p, mapping, options, duration, step, ctrl
     )
     meta = _meta(res, plant, loop, names, param_names, skipped, coupling)
-    return _closed_loop_result(res, loop, names, p, meta)
+    if controller is not None:
+        meta.update(_sampled_meta(controller, step))
+    return _closed_loop_result(res, loop, names, p, meta, discrete=controller is not None)
+
+
+def _controller(loop: Any, controller: Any, coupling: str, step: float, x0: Any, p: Any) -> NativeBlock:
+    """The controller block: the loop's continuous controller, or the discrete *controller*."""
+    if controller is None:
+        return controller_block(loop, "ctrl", p=p, x0=x0)
+    if coupling != "zoh":
+        raise FMUInputError(
+            f"a discrete controller samples at communication points: coupling 'zoh', not {coupling!r}"
+        )
+    return sampled_controller_block(loop, controller, step, "ctrl", x0=x0)
+
+
+def _sampled_meta(controller: Any, step: float) -> dict[str, Any]:
+    obs = controller.observer
+    return {
+        "period": float(controller.period),
+        "discretisation": obs.method,
+        "form": obs.form,
+        "delay_samples": int(controller.delay_samples),
+        "torque_limit": controller.torque_limit,
+        "steps_per_sample": int(round(controller.period / step)),
+        "observer_stable": bool(obs.is_stable),
+    }
 
 
 def _closed_loop_result(
-    res: SystemResult, loop: Any, names: dict[str, str], p: np.ndarray, meta: dict[str, Any]
+    res: SystemResult,
+    loop: Any,
+    names: dict[str, str],
+    p: np.ndarray,
+    meta: dict[str, Any],
+    discrete: bool = False,
 ) -> SimulationResult:
-    """The system's records as the closed loop's SimulationResult, checked for divergence."""
-    states = np.column_stack([res.outputs[f"plant.{names[n]}"] for n in _STATES] + [res.states["ctrl"]])
+    """The system's records as the closed loop's SimulationResult, checked for divergence.
+
+    A discrete controller's states: its observer (``z1_v, z1_ω, z2_v, z2_ω``, the loop's ESO
+    columns) as :func:`~dmeda_ctrl.models.sampled_robot.sampled_robot_result` takes them;
+    its torques are the applied ones as well.
+    """
+    ctrl = res.states["ctrl"][:, :4] if discrete else res.states["ctrl"]
+    states = np.column_stack([res.outputs[f"plant.{names[n]}"] for n in _STATES] + [ctrl])
     taus = np.column_stack([res.outputs["ctrl.tau_r"], res.outputs["ctrl.tau_l"]])
     check_divergence(loop, res.time, states, p)
+    if discrete:
+        return assemble_result(loop, res.time, states, p, meta, applied=taus, torques=taus)
     return assemble_result(loop, res.time, states, p, meta, torques=taus)
 
 
@@ -363,6 +418,7 @@ def _run_plant(
     options: SystemOptions,
     duration: float,
     step: float,
+    ctrl: NativeBlock,
 ) -> tuple[SystemResult, FMUBlock, list[str], list[str]]:
     """Open the plant, build and run the plant + controller (+ disturbance) system."""
     coupling = options.coupling
@@ -375,7 +431,7 @@ def _run_plant(
                 f"(this one is used as {plant.interface})"
             )
         param_names = _check(plant.handle, names, need_w, mapping or {})
-        system, skipped = _plant_system(plant, loop, names, x0, p, need_w, param_names, options)
+        system, skipped = _plant_system(plant, ctrl, loop, names, x0, p, need_w, param_names, options)
         res = system.run(duration, step, start_time=float(loop.t0))
     finally:
         plant.close()
@@ -413,6 +469,7 @@ def _inputs(
 
 def _plant_system(
     plant: FMUBlock,
+    ctrl: NativeBlock,
     loop: Any,
     names: dict[str, str],
     x0: np.ndarray,
@@ -421,7 +478,6 @@ def _plant_system(
     param_names: list[str],
     options: SystemOptions,
 ) -> tuple[System, list[str]]:
-    ctrl = controller_block(loop, "ctrl", p=p, x0=x0)
     blocks: list[Any] = [plant, ctrl]
     conns = [(f"plant.{names[n]}", f"ctrl.{n}") for n in _STATES]
     conns += [(f"ctrl.{n}", f"plant.{names[n]}") for n in _TORQUES]

@@ -27,7 +27,10 @@ from dmeda_ctrl.models.integrators import rk4_expr
 from .blocks import Block, Port, _noop3
 from .values import VariableInfo, check_value
 
-__all__ = ["NativeBlock", "SignalBlock"]
+__all__ = ["DISCRETIZATIONS", "NativeBlock", "SignalBlock"]
+
+#: How a native block's states advance over a communication step (:class:`NativeBlock`).
+DISCRETIZATIONS = ("rk4", "euler", "discrete")
 
 
 class NativeBlock(Block):
@@ -48,10 +51,13 @@ class NativeBlock(Block):
         Names of the entries of ``p``.
     x0, p0 : array-like
         Initial states and parameter values.
-    discretization : {"rk4", "euler"}
+    discretization : {"rk4", "euler", "discrete"}
         How the states advance over a communication step with the inputs held: one RK4
-        step (the ODE with held inputs, accurately) or one forward-Euler step (the
-        sampled-data controller a digital implementation runs).
+        step (the ODE with held inputs, accurately), one forward-Euler step (the
+        sampled-data controller a digital implementation runs), or ``"discrete"``: the
+        Function's second output is the next state itself, ``x_next = f(x, u, t, p)[1]``
+        (a discrete-time block, e.g. :func:`~dmeda_ctrl.fmu.sampled_block.sampled_controller_block`;
+        not in stage coupling).
 
     See Also
     --------
@@ -88,8 +94,10 @@ class NativeBlock(Block):
         discretization: str = "rk4",
     ) -> None:
         super().__init__(name)
-        if discretization not in ("rk4", "euler"):
-            raise ModelError(f"{name}: discretization must be rk4 or euler, got {discretization!r}")
+        if discretization not in DISCRETIZATIONS:
+            raise ModelError(
+                f"{name}: discretization must be {', '.join(DISCRETIZATIONS)}, got {discretization!r}"
+            )
         self.discretization = discretization
         if function.n_in() != 4 or function.n_out() != 2:
             raise ModelError(f"{name}: a native block needs f(x, u, t, p) -> (y, xdot), got {function}")
@@ -160,6 +168,11 @@ class NativeBlock(Block):
             Unused.
         """
         self.stage = options.get("coupling") == "stage"
+        if self.stage and self.discretization == "discrete":
+            raise FMUInputError(
+                f"{self.name}: a discrete block advances once per communication step; "
+                "stage coupling integrates every block at the RK4 stages (use coupling 'zoh')"
+            )
         fn = BufferedFunction(
             self.function if self.stage else _fused_step(self.function, h, self.discretization)
         )
@@ -294,6 +307,8 @@ def _fused_step(f: ca.Function, h: float, discretization: str = "rk4") -> ca.Fun
 
     if not f.nnz_in(0):
         x_next = x
+    elif discretization == "discrete":
+        x_next = f(x, u, t, p)[1]
     elif discretization == "euler":
         x_next = x + h * rate(x, t)
     else:
