@@ -25,7 +25,6 @@ from matplotlib.figure import Figure
 
 from dmeda_ctrl.errors import DivergenceError
 from dmeda_ctrl.io import atomic_path, atomic_write_bytes, atomic_write_text, dumps_json
-from dmeda_ctrl.models.simulate import simulate
 
 from .model_sweep import ModelLoopSpec
 from .robustness import LoopRecipe, LoopSpec, RobustnessResult
@@ -101,17 +100,15 @@ def _worst_runs(spec: LoopRecipe, result: RobustnessResult, metric: str, count: 
         return spec.worst_runs(b, order, result.meta["duration"], result.meta["dt"])
     if not isinstance(spec, LoopSpec):  # another recipe: no traces to draw
         return []
-    loop = spec.build()
     out = []
     for i in order:
-        try:
-            res = simulate(
-                loop,
+        try:  # the run as the study ran it (continuous, or the discrete controller at its period)
+            res = spec.rerun(
+                b.parameters[i],
+                b.seeds[i],
                 result.meta["duration"],
                 result.meta["dt"],
-                p=b.parameters[i],
-                seed=b.seeds[i],
-                initial_offset=result.meta.get("initial_offset", 0.0),
+                result.meta.get("initial_offset", 0.0),
             )
         except DivergenceError:
             continue

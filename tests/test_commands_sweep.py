@@ -358,7 +358,46 @@ def test_sweep_period_bad_values_exit_2_with_one_line(cli, tmp_path, extra, mess
     assert not (tmp_path / "x").exists()
 
 
-def test_the_robot_sweep_refuses_period(cli, tmp_path):
-    proc = cli("sweep", "mass=normal(20,2)", "--period", "0.01", "--out", str(tmp_path / "x"))
-    assert proc.returncode == 2 and "--period is an option of a --model loop's sweep" in proc.stderr
+def test_the_robots_sampled_sweep_writes_its_folder_and_reports_divergence(cli, tmp_path):
+    """The robot's ``sweep --period``: the discrete DME-DA in every run (its metrics are
+    ``track --period``'s: tests/test_analysis_robustness.py), the worst runs re-simulated
+    sampled; a forward-Euler ESO at T = 0.1 s makes every run diverge, exit 0, listed."""
+    args = ["sweep", "mass=uniform(18,22)", "--reference", "line", "--runs", "2"]
+    ok = cli(*args, "--duration", "1", "--period", "0.004", "--out", str(tmp_path / "ok"), "--json")
+    assert ok.returncode == 0, ok.stderr
+    s = json.loads(ok.stdout)["summary"]
+    assert s["diverged"] == 0 and s["meta"]["period"] == 0.004 and s["meta"]["discretisation"] == "zoh"
+    assert (tmp_path / "ok" / "worst.png").is_file()
+    bad = cli(*args, "--duration", "3", "--dt", "0.01", "--period", "0.1", "--method", "euler",
+              "--out", str(tmp_path / "d"))  # fmt: skip
+    assert bad.returncode == 0
+    assert bad.stderr.strip() == "dmeda sweep: 2 run(s) diverged (listed in summary.json)"
+    runs = json.loads((tmp_path / "d" / "summary.json").read_text())["diverged_runs"]
+    assert len(runs) == 2 and all("the discrete ESO is unstable" in r["reason"] for r in runs)
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["kv=uniform(80,120)", "--period", "0.004"], "kv: the discrete controller keeps the design"),
+        (
+            ["mass=uniform(18,22)", "--period", "0.004", "--noise", "0.1"],
+            "--noise is not an option of --period",
+        ),
+        (
+            ["mass=uniform(18,22)", "--period", "0.004", "--delay", "0.01"],
+            "--delay is not an option of --period",
+        ),
+        (["mass=uniform(18,22)", "--period", "0.0045"], "--dt 0.001 s must divide --period 0.0045 s"),
+        (
+            ["mass=uniform(18,22)", "--period", "0.004", "--controller", "ga-smc"],
+            "--controller ga-smc is not",
+        ),
+        (["mass=uniform(18,22)", "--form", "current"], "--form is an option of the discrete controller"),
+    ],
+)
+def test_the_robots_sampled_sweep_bad_input_exits_2(cli, tmp_path, extra, message):
+    proc = cli("sweep", *extra, "--reference", "line", "--duration", "1", "--out", str(tmp_path / "x"))
+    err = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(err) == 1 and message in err[0], proc.stderr
     assert not (tmp_path / "x").exists()

@@ -15,9 +15,10 @@ loop's parameters by name (their bounds from its parameter layout), every run is
 the metrics are its (``iae``, ``overshoot_percent``, ``settling_time_s``, ...); the robot's own
 options (``--reference``, ``--controller``, ``--noise`` ...) are options of the robot model.
 With ``--period T`` (``--method zoh|tustin|euler``, ``--form``, ``--delay-samples``) every run
-of a ``--model`` loop is ``dmeda track --model … --period T``'s: the ADRC controller discretised
-and held between samples on the continuous plant; a run the sampled loop makes diverge is
-counted and listed as diverged like any other.
+is ``dmeda track [--model …] --period T``'s: the loop's ADRC controller (the robot's DME-DA)
+discretised and held between samples on the continuous plant; a run the sampled loop makes
+diverge is counted and listed as diverged like any other.  The robot's discrete controller
+keeps the design of its configuration, so only the plant's parameters may vary.
 """
 
 from __future__ import annotations
@@ -124,8 +125,9 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dt", type=float, default=1e-3, help="fixed RK4 step [s] (default 1e-3)")
     add_period_arguments(
         parser,
-        "--model: run every run's ADRC controller discretely at sample period T [s], held between "
-        "samples (ZOH) on the continuous plant, as track --period; --dt must divide T",
+        "run every run's controller (a --model loop's ADRC, the robot's DME-DA) discretely at sample "
+        "period T [s], held between samples (ZOH) on the continuous plant, as track --period; --dt "
+        "must divide T",
         True,
     )
     parser.add_argument(
@@ -196,11 +198,7 @@ def _check(args: argparse.Namespace) -> None:
     check_robot_options(args)
     check_period_args(args)
     robot = is_robot_args(args)
-    if robot and args.period is not None:
-        raise ConfigError(
-            "--period is an option of a --model loop's sweep (its discrete ADRC controller); the robot's "
-            "sweep runs the continuous DME-DA (dmeda track --period runs its discrete one)"
-        )
+
     if args.duration is None:
         args.duration = _ROBOT_DURATION if robot else _MODEL_DURATION
     if robot:
@@ -240,6 +238,7 @@ def _spec(args: argparse.Namespace):
     from ..models.closed_loop import ClosedLoopOptions
 
     options = ClosedLoopOptions(torque_limit=args.torque_limit, delay=args.delay, noise=args.noise)
+    sampled = period_settings(args)
     return LoopSpec(
         model_from_args(args).config or config_from_args(args),  # --config, --set on the robot's parameters
         args.reference,
@@ -247,6 +246,10 @@ def _spec(args: argparse.Namespace):
         args.disturbance,
         options,
         reference_span=args.duration,  # a file reference: only the samples the runs need
+        period=sampled["period"],
+        method=sampled["discretisation"],
+        form=sampled["form"],
+        delay_samples=sampled["delay_samples"],
     )
 
 
@@ -329,6 +332,8 @@ def run(args: argparse.Namespace) -> int:
     check_metric(spec, args.metric)
     if not is_robot_args(args):  # its times, its disturbance input
         spec.check_runs(args.duration, args.dt)
+    else:  # with --period: the discrete controller, the times, the varied parameters
+        spec.check_runs(args.duration, args.dt, list(dists))
     with output_directory(args.out, "dmeda sweep", args.force) as tmp:
         result = robustness_study(
             spec, dists, args.runs, args.duration, args.dt, args.sampling, args.seed,
