@@ -92,3 +92,32 @@ def test_worst_case_and_report_of_a_model_study(tmp_path):
     header = (tmp_path / "runs.csv").read_text().splitlines()[0]
     assert header.startswith("run,m,k,rise_time_s,") and "position_error" not in header
     assert "plants.py:msd: set-point 0.5" in (tmp_path / "index.html").read_text()
+
+
+def test_a_sampled_model_study_runs_and_redraws_its_runs_sampled(tmp_path):
+    """``ModelLoopSpec(period=…)``: serial and process executors give the same runs, the worst
+    runs are re-simulated with the discrete controller (their IAE is the study's, bitwise), and
+    the summary records the sampling; the sampled runs differ from the continuous ones."""
+    import dataclasses
+
+    spec = dataclasses.replace(SPEC, period=0.02, method="tustin", form="current", delay_samples=1)
+    dists = parse_distributions(DISTS, spec.build())
+    kw = {"duration": 1.0, "dt": 0.01, "seed": 3}
+    serial = robustness_study(spec, dists, 4, **kw)
+    pooled = robustness_study(spec, dists, 4, executor="process", workers=2, task_runs=2, **kw)
+    _same(serial, pooled)
+    meta = serial.summary()["meta"]
+    assert (meta["period"], meta["discretisation"], meta["form"], meta["delay_samples"]) == (
+        0.02,
+        "tustin",
+        "current",
+        1,
+    )
+    cont = robustness_study(SPEC, dists, 4, **kw)
+    assert not np.array_equal(cont.batch.metric("iae"), serial.batch.metric("iae"))
+    runs = spec.worst_runs(serial.batch, [0, 2], 1.0, 0.01)
+    assert [i for i, _ in runs] == [0, 2]
+    for i, res in runs:
+        assert res.meta["period"] == 0.02 and res.metrics.iae == serial.batch.metric("iae")[i]
+    assert spec.build() is spec.build()  # the recipe's loop is resolved once per process
+    assert pickle.loads(pickle.dumps(spec)) == spec
