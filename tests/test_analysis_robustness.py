@@ -420,3 +420,21 @@ def test_a_sampled_robot_study_refuses_what_the_discrete_controller_does_not_mod
         noisy.check_runs(1.0, 1e-3)
     with pytest.raises(ModelError, match="--controller aco-nn is not an option of --period"):
         LoopSpec(reference="line", controller="aco-nn", period=4e-3).check_runs(1.0, 1e-3)
+
+
+def test_the_split_modules_names_are_re_exported_by_robustness():
+    """analysis/robustness.py was split (design, result, the robot's recipe): every old import
+    name is the same object."""
+    from dmeda_ctrl.analysis import robot_sweep, robustness, robustness_design, robustness_result
+
+    for module, names in (
+        (
+            robustness_design,
+            ("SAMPLINGS", "check_metric", "parameter_bounds", "parse_distributions", "sample_parameters"),
+        ),
+        (robustness_result, ("RobustnessResult", "WorstCase")),
+        (robot_sweep, ("LoopSpec",)),
+    ):
+        for name in names:
+            assert getattr(robustness, name) is getattr(module, name), name
+            assert name in robustness.__all__, name

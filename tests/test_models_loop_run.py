@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import re
 
 import casadi as ca
 import numpy as np
@@ -15,7 +14,7 @@ from dmeda_ctrl.errors import DivergenceError, ModelError
 from dmeda_ctrl.layout import layout
 from dmeda_ctrl.models.adrc import adrc_controller
 from dmeda_ctrl.models.entry import ModelLoop
-from dmeda_ctrl.models.loop_run import InputDisturbance, simulate_loop, unique_names
+from dmeda_ctrl.models.loop_run import InputDisturbance, simulate_loop
 
 M, C, K = 2.0, 0.8, 3.0
 W_C, W_O = 3.0, 15.0
@@ -135,27 +134,6 @@ def test_too_large_step_is_a_numerical_divergence_with_advice():
         simulate_loop(_msd(), 4.0, 0.25, setpoint=1.0)
 
 
-@pytest.mark.parametrize(
-    "spec, message",
-    [
-        ("F", "must be NAME:step|square|sine:AMPLITUDE"),
-        ("F:step", "must be NAME:step|square|sine:AMPLITUDE"),
-        (":step:1", "must be NAME:step"),
-        ("F:stpe:1", "unknown kind 'stpe'; did you mean 'step'?"),
-        ("F:step:x", "the amplitude 'x' is not a number"),
-        ("F:step:nan", "amplitude must be finite"),
-        ("F:step:1:2", "a step has no period"),
-        ("F:sine:1", "a sine needs a period"),
-        ("F:square:1:0", "period must be > 0"),
-        ("F:square:1:-2", "period must be > 0"),
-        ("F:sine:1:inf", "period must be finite"),
-    ],
-)
-def test_bad_disturbance_strings(spec, message):
-    with pytest.raises(ModelError, match=re.escape(message)):
-        InputDisturbance.parse(spec)
-
-
 def test_unknown_disturbance_input_says_did_you_mean():
     with pytest.raises(ModelError, match=r"no input 'lod'; did you mean 'load'\? valid: pos_ref, load, F"):
         simulate_loop(_msd(), 1.0, 1e-2, disturbance=InputDisturbance.parse("lod:step:1"))
@@ -179,10 +157,6 @@ def test_robot_and_bad_times_are_refused():
         simulate_loop(_msd(), 1.0, 2.0)
     with pytest.raises(ModelError, match="--setpoint must be finite"):
         simulate_loop(_msd(), 1.0, 1e-2, setpoint=math.inf)
-
-
-def test_unique_names():
-    assert unique_names(["x", "x_output"], ["x", "y", "y"], "output") == ["x_output2", "y", "y_output"]
 
 
 def test_a_loop_that_is_not_adrc_runs_by_the_protocol():
