@@ -36,7 +36,7 @@ import numpy as np
 
 from dmeda_ctrl.config import Config, ESOGains, default_config
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.layout import Layout, layout
+from dmeda_ctrl.layouts import Layout, layout
 from dmeda_ctrl.options import require_finite
 
 from .eso import eso_model

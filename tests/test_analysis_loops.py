@@ -16,7 +16,7 @@ import dmeda_ctrl.analysis.loops as loops
 import dmeda_ctrl.analysis.model_loop as model_loop
 from dmeda_ctrl.analysis.linearisation import finite_difference_jacobians
 from dmeda_ctrl.analysis.loops import analytic_velocity_loop, loop_analysis
-from dmeda_ctrl.analysis.stability import GAIN_MARGIN_INFINITE, MARGIN_EPSW
+from dmeda_ctrl.analysis.stability_analysis import GAIN_MARGIN_INFINITE, MARGIN_EPSW
 from dmeda_ctrl.cli import build_parser
 from dmeda_ctrl.config import (
     ESOGains,
@@ -575,7 +575,7 @@ def _former_dedicated_pipeline(
     states dropped by index, the acceleration transform, channel_loop, eig(A + B C)."""
     from dmeda_ctrl.analysis.error_models import tracking_error_loop
     from dmeda_ctrl.analysis.linearisation import linearise_function
-    from dmeda_ctrl.analysis.stability import stability
+    from dmeda_ctrl.analysis.stability_analysis import stability
 
     loop = tracking_error_loop(None, v_ref, omega_ref, 0.0, eso, outer_loop=outer_loop)
     lin = linearise_function(

@@ -14,6 +14,11 @@ loop's parameters by name (their bounds from its parameter layout), every run is
 ``dmeda track --model`` (``--setpoint``, ``--disturbance NAME:KIND:AMPLITUDE[:PERIOD]``) and
 the metrics are its (``iae``, ``overshoot_percent``, ``settling_time_s``, ...); the robot's own
 options (``--reference``, ``--controller``, ``--noise`` ...) are options of the robot model.
+With ``--period T`` (``--method zoh|tustin|euler``, ``--form``, ``--delay-samples``) every run
+is ``dmeda track [--model …] --period T``'s: the loop's ADRC controller (the robot's DME-DA)
+discretised and held between samples on the continuous plant; a run the sampled loop makes
+diverge is counted and listed as diverged like any other.  The robot's discrete controller
+keeps the design of its configuration, so only the plant's parameters may vary.
 """
 
 from __future__ import annotations
@@ -29,11 +34,14 @@ from . import config_from_args
 from .model_options import (
     RobotOption,
     add_model_arguments,
+    add_period_arguments,
     check_robot_options,
     is_robot_args,
     model_from_args,
     model_request,
+    period_settings,
 )
+from .track_model import check_period_args
 
 #: The robot's disturbances (``--disturbance``), and its default.
 _ROBOT_DISTURBANCES = ("none", "constant", "square")
@@ -115,6 +123,13 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"simulated time per run [s] (default {_ROBOT_DURATION:g} for the robot, {_MODEL_DURATION:g} for a --model)",
     )
     parser.add_argument("--dt", type=float, default=1e-3, help="fixed RK4 step [s] (default 1e-3)")
+    add_period_arguments(
+        parser,
+        "run every run's controller (a --model loop's ADRC, the robot's DME-DA) discretely at sample "
+        "period T [s], held between samples (ZOH) on the continuous plant, as track --period; --dt "
+        "must divide T",
+        True,
+    )
     parser.add_argument(
         "--noise", type=float, default=0.0, metavar="FRACTION", help="robot: measurement noise", **robot
     )
@@ -181,7 +196,9 @@ def _add_study_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _check(args: argparse.Namespace) -> None:
     check_robot_options(args)
+    check_period_args(args)
     robot = is_robot_args(args)
+
     if args.duration is None:
         args.duration = _ROBOT_DURATION if robot else _MODEL_DURATION
     if robot:
@@ -221,6 +238,7 @@ def _spec(args: argparse.Namespace):
     from ..models.tracking_loop import ClosedLoopOptions
 
     options = ClosedLoopOptions(torque_limit=args.torque_limit, delay=args.delay, noise=args.noise)
+    sampled = period_settings(args)
     return LoopSpec(
         model_from_args(args).config or config_from_args(args),  # --config, --set on the robot's parameters
         args.reference,
@@ -228,6 +246,10 @@ def _spec(args: argparse.Namespace):
         args.disturbance,
         options,
         reference_span=args.duration,  # a file reference: only the samples the runs need
+        period=sampled["period"],
+        method=sampled["discretisation"],
+        form=sampled["form"],
+        delay_samples=sampled["delay_samples"],
     )
 
 
@@ -244,7 +266,7 @@ def _model_spec(args: argparse.Namespace):
     path, sep, func = model.rpartition(":")
     if sep and path.endswith(".py") and os.path.isfile(path):
         model = f"{os.path.abspath(path)}:{func}"
-    req = model_request(args)
+    req, sampled = model_request(args), period_settings(args)
     return ModelLoopSpec(
         model,
         req["controller"],
@@ -254,6 +276,10 @@ def _model_spec(args: argparse.Namespace):
         req["trim"],
         args.setpoint,
         args.disturbance,
+        period=sampled["period"],
+        method=sampled["discretisation"],
+        form=sampled["form"],
+        delay_samples=sampled["delay_samples"],
     )
 
 
@@ -306,6 +332,8 @@ def run(args: argparse.Namespace) -> int:
     check_metric(spec, args.metric)
     if not is_robot_args(args):  # its times, its disturbance input
         spec.check_runs(args.duration, args.dt)
+    else:  # with --period: the discrete controller, the times, the varied parameters
+        spec.check_runs(args.duration, args.dt, list(dists))
     with output_directory(args.out, "dmeda sweep", args.force) as tmp:
         result = robustness_study(
             spec, dists, args.runs, args.duration, args.dt, args.sampling, args.seed,
