@@ -21,12 +21,12 @@ import numpy as np
 from dmeda_ctrl.config import Config, default_config
 from dmeda_ctrl.errors import ModelError
 from dmeda_ctrl.models.batch import METRIC_NAMES, BatchResult, simulate_batch
-from dmeda_ctrl.models.tracking_loop import ClosedLoop, ClosedLoopOptions, closed_loop
 from dmeda_ctrl.models.discrete_robot import discretise_dme_da
 from dmeda_ctrl.models.reference import Reference, reference_from_spec
 from dmeda_ctrl.models.sampled_loop import samples_per_period
 from dmeda_ctrl.models.sampled_robot import sampled_robot_batch, sampled_robot_result, simulate_sampled_robot
 from dmeda_ctrl.models.simulation import simulate
+from dmeda_ctrl.models.tracking_loop import ClosedLoop, ClosedLoopOptions, closed_loop
 
 __all__ = ["LoopSpec"]
 

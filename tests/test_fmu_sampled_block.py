@@ -11,9 +11,9 @@ from dmeda_ctrl.errors import FMUInputError, ModelError
 from dmeda_ctrl.fmu.native import NativeBlock, SignalBlock
 from dmeda_ctrl.fmu.sampled_block import sampled_controller_block, steps_per_sample
 from dmeda_ctrl.fmu.system import System, SystemOptions
-from dmeda_ctrl.models.tracking_loop import closed_loop
 from dmeda_ctrl.models.discrete_robot import discretise_dme_da
 from dmeda_ctrl.models.plant import PLANT_STATES
+from dmeda_ctrl.models.tracking_loop import closed_loop
 
 
 @pytest.mark.parametrize(
