@@ -49,7 +49,7 @@ def test_columns_csv_final_and_summary(tmp_path):
     res.to_csv(path)
     rows = list(csv.reader(path.read_text().splitlines()))
     assert rows[0] == ["time", "plant.x", "plant.v[1]", "plant.v[2]", "plant.on"]
-    assert rows[3] == ["1", "0.333333333333", "5", "6", "1"] and rows[2][-1] == "0"
+    assert rows[3] == ["1.0", "0.3333333333333333", "5.0", "6.0", "1"] and rows[2][-1] == "0"
     assert res.final() == {"plant.x": pytest.approx(1 / 3, abs=0), "plant.v": [5.0, 6.0], "plant.on": True}
     summary = res.to_dict()
     assert summary["t_end"] == 1.0 and summary["samples"] == 3 and summary["complete"] is True
@@ -62,9 +62,9 @@ def test_a_stopped_run_is_not_complete():
     assert not res.complete and res.to_dict()["stopped"] == stop
 
 
-def test_csv_text_matches_cell_by_cell_formatting_and_npz_round_trips(tmp_path):
-    """The bulk writer equals the per-cell formatting (exact text); .npz keeps every bit."""
-    from dmeda_ctrl.fmu.results import _cell, csv_text, write_columns
+def test_csv_text_is_exact_and_npz_round_trips(tmp_path):
+    """Every cell as its own formatting would write it (repr for floats); .npz keeps every bit."""
+    from dmeda_ctrl.fmu.results import csv_text, write_columns
 
     rng = np.random.default_rng(3)
     cols = {
@@ -74,13 +74,23 @@ def test_csv_text_matches_cell_by_cell_formatting_and_npz_round_trips(tmp_path):
         "a.u": np.arange(7, dtype=np.uint64) + 2**63,
         "a.b": np.arange(7) % 2 == 0,
         "a.s": np.array(['x"y', "", "z", "a,b", "q", "r", "s"], dtype=object),
-        "a.f": np.array([np.nan, np.inf, -0.0, 3e38, 2.5, 1 / 3, 7.0], dtype=np.float32),
+        "a.f": np.array([-0.0, 3e38, 2.5, 1 / 3, 7.0, 1e-40, 0.1], dtype=np.float32),
     }
     text = csv_text(cols)
-    values = list(cols.values())
-    by_cell = [",".join(cols)] + [",".join(_cell(v[i]) for v in values) for i in range(7)]
-    assert text == "\n".join(by_cell) + "\n"
-    assert text.splitlines()[1].split(",")[3:5] == ["9223372036854775808", "1"]
+    lines = text.splitlines()
+    assert lines[0] == ",".join(cols)
+    assert lines[1].split(",")[3:5] == ["9223372036854775808", "1"]
+    assert lines[1].split(",")[-1] == "-0.0" and ',"a,b",' in lines[4]
+    rows = list(csv.reader(lines[1:]))
+    for j, (name, col) in enumerate(cols.items()):
+        cells = [r[j] for r in rows]
+        if col.dtype.kind == "f":  # float32 widened to float64 exactly: the same float32 back
+            back = np.array([float(c) for c in cells]).astype(col.dtype)
+            assert np.array_equal(back.view(np.uint8), col.view(np.uint8)), name
+        elif name == "a.s":
+            assert cells == list(col)
+        else:
+            assert [int(c) for c in cells] == [int(v) for v in col], name
     assert csv_text({"time": np.zeros(0)}) == "time\n"
     write_columns(tmp_path / "r.npz", cols)
     with np.load(tmp_path / "r.npz", allow_pickle=True) as z:
@@ -88,3 +98,99 @@ def test_csv_text_matches_cell_by_cell_formatting_and_npz_round_trips(tmp_path):
         assert np.array_equal(z["a.x"], cols["a.x"]) and z["a.n"].dtype == np.int32
     write_columns(tmp_path / "r.csv", cols)
     assert (tmp_path / "r.csv").read_text() == text
+
+
+def _hard_doubles(n: int, seed: int) -> np.ndarray:
+    """Random bit patterns (every exponent, subnormals), ±0, extremes and powers of two and ten."""
+    rng = np.random.default_rng(seed)
+    bits = rng.integers(0, 2**64, size=n, dtype=np.uint64)
+    sub = rng.integers(1, 2**52, size=n // 8, dtype=np.uint64)  # subnormals of both signs
+    sub[::2] |= np.uint64(1 << 63)
+    special = [0.0, -0.0, 5e-324, -5e-324, 2.2250738585072014e-308, 2.225073858507201e-308]
+    special += [1.7976931348623157e308, -1.7976931348623157e308, 1e16, 1e15, 1e-5, 1e-4, 0.1, 1 / 3]
+    special += [2.0**e for e in range(-1074, 1024, 7)] + [10.0**e for e in range(-323, 309, 3)]
+    special += [9007199254740993.0, 4503599627370496.5, 123456789012345680.0]
+    v = np.concatenate([bits.view(np.float64), sub.view(np.float64), np.array(special)])
+    return v[np.isfinite(v)]
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_every_float_reads_back_bit_for_bit(tmp_path, monkeypatch, compiled):
+    """float(text) == value bitwise for 4000 hard values; the text is repr's for nearly all."""
+    from dmeda_ctrl.fmu import csvwrite
+    from dmeda_ctrl.fmu.results import write_columns
+
+    if not compiled:
+        monkeypatch.setattr(csvwrite, "_library", lambda: "switched off in the test")
+    elif csvwrite.formatter_status() != "compiled":
+        pytest.fail(f"the compiled CSV formatter is unavailable: {csvwrite.formatter_status()}")
+    v = _hard_doubles(4000, seed=11)
+    cols = {"time": np.arange(v.size) * 1e-3, "x": v, "neg": -v[::-1].copy(), "strided": np.c_[v, v][:, 1]}
+    write_columns(tmp_path / "r.csv", cols)
+    lines = (tmp_path / "r.csv").read_text().splitlines()
+    assert lines[0] == "time,x,neg,strided" and len(lines) == v.size + 1
+    table = [line.split(",") for line in lines[1:]]
+    for j, col in enumerate(cols.values()):
+        back = np.array([float(r[j]) for r in table])
+        assert np.array_equal(back.view(np.uint64), col.view(np.uint64))
+    texts = [r[1] for r in table]
+    same = sum(t == repr(x) for t, x in zip(texts, v.tolist()))
+    assert same >= 0.98 * v.size  # Grisu2: the shortest digits but for a small fraction
+    assert np.loadtxt(tmp_path / "r.csv", delimiter=",", skiprows=1)[:, 1].tobytes() == v.tobytes()
+
+
+def test_the_cached_powers_of_ten_are_exact_to_their_last_bit():
+    from fractions import Fraction
+
+    from dmeda_ctrl.fmu.csvwrite import cached_powers
+
+    powers = cached_powers()
+    assert len(powers) == 87 and powers[0] == (0xFA8FD5A0081C0288, -1220)
+    for i, (f, e) in enumerate(powers):
+        exact = Fraction(10) ** (-348 + 8 * i) / Fraction(2) ** e
+        assert 2**63 <= f < 2**64 and abs(f - exact) <= Fraction(1, 2)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".npz", ".mat"])
+def test_a_non_finite_value_writes_no_file(tmp_path, suffix):
+    from dmeda_ctrl.fmu.results import write_columns
+
+    y = np.array([1.0, 2.0, np.inf, 4.0])
+    with pytest.raises(DivergenceError, match=r"non-finite value \(inf\) of a\.y at t = 0\.2 s \(row 3\)"):
+        write_columns(tmp_path / f"r{suffix}", {"time": np.arange(4) * 0.1, "a.y": y})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_mat_file_reads_back_bit_for_bit(tmp_path):
+    from scipy.io import loadmat
+
+    from dmeda_ctrl.fmu.results import write_columns
+
+    v = _hard_doubles(300, seed=5)
+    cols = {
+        "time": np.arange(v.size) * 0.5,
+        "plant.x": v,
+        "y[1]": -v,
+        "n.count": np.arange(v.size, dtype=np.int32),
+    }
+    write_columns(tmp_path / "r.mat", cols)
+    m = loadmat(tmp_path / "r.mat")
+    assert [str(c[0]) for c in m["column_names"].ravel()] == list(cols)
+    for var, col in zip(["time", "plant_x", "y_1_", "n_count"], cols.values()):
+        assert m[var].shape == (v.size, 1) and m[var].dtype == col.dtype
+        assert m[var].ravel().tobytes() == col.tobytes()
+
+
+def test_mat_names_that_clash_and_unknown_suffixes_are_refused(tmp_path):
+    from dmeda_ctrl.errors import FMUInputError
+    from dmeda_ctrl.fmu.results import result_format, write_columns
+
+    with pytest.raises(FMUInputError, match=r"'a\.b'.*'a_b' clashes; write \.csv or \.npz"):
+        write_columns(tmp_path / "r.mat", {"a_b": np.zeros(2), "a.b": np.ones(2)})
+    with pytest.raises(
+        FMUInputError, match=r"--plot x\.txt: unknown result format '\.txt'.*\.csv, \.npz, \.mat"
+    ):
+        result_format("x.txt", "--plot")
+    with pytest.raises(FMUInputError, match=r"unknown result format '\(no suffix\)'"):
+        write_columns(tmp_path / "r", {"time": np.zeros(2)})
+    assert result_format("R.CSV") == "csv" and list(tmp_path.iterdir()) == []

@@ -10,19 +10,30 @@ by :meth:`dmeda_ctrl.fmu.system.System.run`.
 from __future__ import annotations
 
 import os
+import re
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from dmeda_ctrl.errors import DivergenceError, SimulationError
-from dmeda_ctrl.io import atomic_path, atomic_write_text
+from dmeda_ctrl.errors import DivergenceError, FMUInputError, SimulationError
+from dmeda_ctrl.io import atomic_path
 
+from .csvwrite import csv_bytes, csv_parts
 from .values import flat_columns
 
-__all__ = ["SystemResult", "check_finite", "wall_check", "csv_text", "write_columns"]
+__all__ = [
+    "SystemResult",
+    "check_finite",
+    "wall_check",
+    "csv_text",
+    "write_columns",
+    "result_format",
+    "RESULT_FORMATS",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,12 +95,14 @@ class SystemResult:
         return {"time": self.time, **flat_columns(self.outputs.items())}
 
     def to_csv(self, path: str | os.PathLike[str]) -> None:
-        """Write :meth:`columns` as CSV — or ``.npz`` when *path* ends so (atomically).
+        """Write :meth:`columns` atomically: CSV, ``.npz`` or ``.mat`` by the suffix.
+
+        Every float of the CSV reads back bit for bit (:func:`write_columns`).
 
         Parameters
         ----------
         path : path
-            Target file.
+            Target file (``.csv``, ``.npz`` or ``.mat``).
         """
         write_columns(path, self.columns())
 
@@ -123,11 +136,44 @@ class SystemResult:
         }
 
 
-def csv_text(columns: Mapping[str, Any]) -> str:
-    """Columns of equal length as CSV text: a header row, then one formatted line per row.
+#: Result file formats by suffix: CSV (exact text), NumPy ``.npz``, MATLAB v5 ``.mat``.
+RESULT_FORMATS = {".csv": "csv", ".npz": "npz", ".mat": "mat"}
 
-    Floats as ``%.12g``, integers as such, Booleans as 1/0, strings double-quoted (quotes
-    doubled). Each row is formatted by one ``%`` of a prepared format (no per-cell calls).
+
+def result_format(path: str | os.PathLike[str], option: str = "--csv") -> str:
+    """The format a result file's suffix chooses (``csv``, ``npz`` or ``mat``).
+
+    Parameters
+    ----------
+    path : path
+        The result file.
+    option : str
+        The option that named it, for the message.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    FMUInputError
+        Any other suffix (the message names the valid ones).
+    """
+    suffix = Path(path).suffix.lower()
+    if suffix not in RESULT_FORMATS:
+        raise FMUInputError(
+            f"{option} {os.fspath(path)}: unknown result format {suffix or '(no suffix)'!r}; "
+            f"the suffix chooses it: {', '.join(RESULT_FORMATS)}"
+        )
+    return RESULT_FORMATS[suffix]
+
+
+def csv_text(columns: Mapping[str, Any]) -> str:
+    """Columns of equal length as CSV text: a header row, then one line per row.
+
+    Every float is written so that it reads back bit for bit (:mod:`.csvwrite`: compiled
+    Grisu2, or ``repr``), integers as such, Booleans as 1/0, strings double-quoted (quotes
+    doubled).
 
     Parameters
     ----------
@@ -137,51 +183,86 @@ def csv_text(columns: Mapping[str, Any]) -> str:
     Returns
     -------
     str
+
+    Raises
+    ------
+    DivergenceError
+        A float column holds a NaN or infinity.
     """
-    fmts, lists = [], []
-    for v in columns.values():
-        a = np.asarray(v)
-        if a.dtype.kind == "f":
-            fmts.append("%.12g")
-            lists.append(a.astype(float, copy=False).tolist())
-        elif a.dtype.kind in "iub":
-            fmts.append("%d")
-            lists.append(a.astype(np.int64 if a.dtype.kind != "u" else np.uint64, copy=False).tolist())
-        else:
-            fmts.append("%s")
-            lists.append([_cell(x) for x in a.tolist()])
-    fmt = ",".join(fmts)
-    body = "\n".join([fmt % row for row in zip(*lists)])
-    return ",".join(columns) + "\n" + (body + "\n" if body else "")
+    return csv_bytes(columns).decode()
 
 
 def write_columns(path: str | os.PathLike[str], columns: Mapping[str, Any]) -> None:
-    """Write columns atomically: ``.npz`` (NumPy, one array per column) or else CSV.
+    """Write columns atomically as CSV, ``.npz`` (NumPy) or ``.mat`` (MATLAB v5), by the suffix.
+
+    ``.npz`` holds one array per column under its name; ``.mat`` one variable per column
+    under a MATLAB name (``plant.x`` -> ``plant_x``, ``y[1]`` -> ``y_1_``) and
+    ``column_names``, the original names in column order (a cell array).
 
     Parameters
     ----------
     path : path
-        Target file; the suffix chooses the format.
+        Target file; its suffix chooses the format (:func:`result_format`).
     columns : mapping
         Column name -> 1-D array.
+
+    Raises
+    ------
+    FMUInputError
+        An unknown suffix; for ``.mat``, two columns with the same MATLAB name.
+    DivergenceError
+        A NaN or infinity in a float column: nothing is written.
     """
-    if str(path).lower().endswith(".npz"):
+    fmt = result_format(path)
+    if fmt == "csv":
+        head, body = csv_parts(columns)  # refuses non-finite values before anything is written
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            arrays: dict[str, Any] = {k: np.asarray(v) for k, v in columns.items()}
-            np.savez(fh, **arrays)
+            fh.write(head)
+            fh.write(body)
         return
-    atomic_write_text(path, csv_text(columns))
+    arrays: dict[str, Any] = {k: np.asarray(v) for k, v in columns.items()}
+    _check_columns_finite(arrays)
+    if fmt == "mat":
+        arrays = _mat_variables(arrays)
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        if fmt == "npz":
+            np.savez(fh, **arrays)
+        else:
+            from scipy.io import savemat
+
+            savemat(fh, arrays, format="5", oned_as="column", do_compression=False)
 
 
-def _cell(v: Any) -> str:
-    if isinstance(v, (float, np.floating)):
-        return f"{float(v):.12g}"
-    if isinstance(v, (bool, np.bool_)):
-        return "1" if v else "0"
-    if isinstance(v, (str, bytes)):
-        text = v.decode("utf-8", "replace") if isinstance(v, bytes) else v
-        return '"' + text.replace('"', '""') + '"'
-    return str(v)
+def _check_columns_finite(arrays: Mapping[str, np.ndarray]) -> None:
+    time_ = arrays.get("time")
+    for name, a in arrays.items():
+        if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+            row = int(np.argmin(np.isfinite(a)))
+            at = f" at t = {float(time_[row]):.6g} s" if time_ is not None and name != "time" else ""
+            raise DivergenceError(
+                f"non-finite value ({a[row]}) of {name}{at} (row {row + 1}): "
+                "no result file is written for a diverged run",
+                reason=f"non-finite {name}",
+            )
+
+
+_MAT_NAME_MAX = 63  # MATLAB's namelengthmax
+
+
+def _mat_variables(arrays: Mapping[str, np.ndarray]) -> dict[str, Any]:
+    """The columns under MATLAB variable names, and ``column_names`` (refused: a clash)."""
+    out: dict[str, Any] = {}
+    for name, a in arrays.items():
+        var = re.sub(r"\W", "_", name, flags=re.ASCII)
+        var = var if var[:1].isalpha() else "c_" + var
+        if len(var) > _MAT_NAME_MAX or var in out or var == "column_names":
+            why = "is longer than MATLAB's 63 characters" if len(var) > _MAT_NAME_MAX else "clashes"
+            raise FMUInputError(
+                f"column {name!r}: its MATLAB variable name {var!r} {why}; write .csv or .npz instead"
+            )
+        out[var] = a
+    out["column_names"] = np.array(list(arrays), dtype=object)
+    return out
 
 
 def _jsonable(v: Any) -> Any:

@@ -1,0 +1,284 @@
+/* Exact CSV formatting of recorded columns (dmeda_ctrl.fmu.csvwrite).
+ *
+ * Doubles are written with Grisu2 (F. Loitsch, "Printing floating-point numbers quickly and
+ * accurately with integers", PLDI 2010): the digits lie strictly inside the value's rounding
+ * interval, so a correctly rounding reader (Python's float, NumPy, strtod) gets the same
+ * double back, bit for bit; they are the shortest such digits for all but a small fraction of
+ * values (then one digit longer).  The layout is Python's repr: "0.25", "-0.0", "1e-05",
+ * "1.5e+16".  The cached powers of ten (CP_F, CP_E) come from csvfmt_pow10.h, which
+ * dmeda_ctrl.fmu.csvwrite generates with exact integer arithmetic.
+ *
+ * dmeda_csv_rows formats nrows x ncols values (column-major input, one pointer and byte
+ * stride per column; kind 0 = float64, 1 = int64) as comma-separated rows ending in '\n'.
+ * It returns the bytes written, or -1 at the first non-finite double (its index
+ * row * ncols + col in *bad), or -2 when the scratch allocation fails.  The caller provides
+ * MAX_CELL (32) bytes per value and 64 more (digits are copied in fixed 24-byte blocks).
+ */
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "csvfmt_pow10.h"
+
+typedef struct {
+    uint64_t f;
+    int e;
+} diyfp;
+
+static const uint32_t P10_32[10] = {1u,      10u,      100u,      1000u,      10000u,
+                                    100000u, 1000000u, 10000000u, 100000000u, 1000000000u};
+static const uint64_t P10_64[20] = {1ull,
+                                    10ull,
+                                    100ull,
+                                    1000ull,
+                                    10000ull,
+                                    100000ull,
+                                    1000000ull,
+                                    10000000ull,
+                                    100000000ull,
+                                    1000000000ull,
+                                    10000000000ull,
+                                    100000000000ull,
+                                    1000000000000ull,
+                                    10000000000000ull,
+                                    100000000000000ull,
+                                    1000000000000000ull,
+                                    10000000000000000ull,
+                                    100000000000000000ull,
+                                    1000000000000000000ull,
+                                    10000000000000000000ull};
+
+static diyfp mul(diyfp x, diyfp y) {
+    unsigned __int128 p = (unsigned __int128)x.f * y.f;
+    uint64_t h = (uint64_t)(p >> 64), l = (uint64_t)p;
+    diyfp r;
+    r.f = h + (l >> 63); /* rounded (h <= 2^64 - 2: no overflow) */
+    r.e = x.e + y.e + 64;
+    return r;
+}
+
+static diyfp normalize(diyfp x) {
+    int s = __builtin_clzll(x.f);
+    x.f <<= s;
+    x.e -= s;
+    return x;
+}
+
+static int count_digits32(uint32_t n) {
+    int k = 1;
+    while (k < 10 && n >= P10_32[k]) k++;
+    return k;
+}
+
+static void grisu_round(char *buf, int len, uint64_t delta, uint64_t rest, uint64_t ten_kappa,
+                        uint64_t wp_w) {
+    while (rest < wp_w && delta - rest >= ten_kappa &&
+           (rest + ten_kappa < wp_w || wp_w - rest > rest + ten_kappa - wp_w)) {
+        buf[len - 1]--;
+        rest += ten_kappa;
+    }
+}
+
+static uint32_t next_digit(uint32_t *p1, int kappa) {
+    uint32_t d;
+    switch (kappa) { /* constant divisors: multiplications, not divisions */
+    case 10: d = *p1 / 1000000000u; *p1 %= 1000000000u; break;
+    case 9: d = *p1 / 100000000u; *p1 %= 100000000u; break;
+    case 8: d = *p1 / 10000000u; *p1 %= 10000000u; break;
+    case 7: d = *p1 / 1000000u; *p1 %= 1000000u; break;
+    case 6: d = *p1 / 100000u; *p1 %= 100000u; break;
+    case 5: d = *p1 / 10000u; *p1 %= 10000u; break;
+    case 4: d = *p1 / 1000u; *p1 %= 1000u; break;
+    case 3: d = *p1 / 100u; *p1 %= 100u; break;
+    case 2: d = *p1 / 10u; *p1 %= 10u; break;
+    default: d = *p1; *p1 = 0; break;
+    }
+    return d;
+}
+
+/* Digits of a value whose scaled upper boundary is mp (and scaled value w); *K += exponent. */
+static int digit_gen(diyfp w, diyfp mp, uint64_t delta, char *buf, int *K) {
+    const int shift = -mp.e;
+    const uint64_t one = 1ull << shift, mask = one - 1;
+    const uint64_t wp_w = mp.f - w.f;
+    uint32_t p1 = (uint32_t)(mp.f >> shift);
+    uint64_t p2 = mp.f & mask;
+    int kappa = count_digits32(p1), len = 0;
+    if (delta < one && p2 > delta) {
+        /* no stop within the integer part (rest >= p2 > delta): all its digits at once */
+        len = kappa;
+        for (int i = len - 1; i >= 0; i--) {
+            buf[i] = (char)('0' + p1 % 10);
+            p1 /= 10;
+        }
+        kappa = 0;
+    }
+    while (kappa > 0) {
+        uint32_t d = next_digit(&p1, kappa);
+        if (d || len) buf[len++] = (char)('0' + d);
+        kappa--;
+        uint64_t rest = ((uint64_t)p1 << shift) + p2;
+        if (rest <= delta) {
+            *K += kappa;
+            grisu_round(buf, len, delta, rest, (uint64_t)P10_32[kappa] << shift, wp_w);
+            return len;
+        }
+    }
+    for (;;) {
+        p2 *= 10;
+        delta *= 10;
+        char d = (char)(p2 >> shift);
+        if (d || len) buf[len++] = (char)('0' + d);
+        p2 &= mask;
+        kappa--;
+        if (p2 < delta) {
+            *K += kappa;
+            grisu_round(buf, len, delta, p2, one, -kappa < 20 ? wp_w * P10_64[-kappa] : 0);
+            return len;
+        }
+    }
+}
+
+/* Digits and decimal exponent of a finite, nonzero |value| with the given bits. */
+static int grisu2(uint64_t bits, char *buf, int *K) {
+    int be = (int)((bits >> 52) & 0x7FF);
+    uint64_t sig = bits & 0xFFFFFFFFFFFFFull;
+    diyfp v;
+    v.f = be ? sig | (1ull << 52) : sig;
+    v.e = be ? be - 1075 : -1074;
+    diyfp pl = {(v.f << 1) + 1, v.e - 1};
+    pl = normalize(pl);
+    diyfp mi;
+    if (sig == 0 && be > 1) { /* the lower neighbour is closer */
+        mi.f = (v.f << 2) - 1;
+        mi.e = v.e - 2;
+    } else {
+        mi.f = (v.f << 1) - 1;
+        mi.e = v.e - 1;
+    }
+    mi.f <<= mi.e - pl.e;
+    mi.e = pl.e;
+    /* the cached power for pl.e: k = ceil((-61 - e) log10(2)) + 347, in integers (the same k as
+       the double expression of the original for every |-61 - e| <= 1200) */
+    int k = -((-(-61 - pl.e) * 78913) >> 18) + 347;
+    unsigned index = (unsigned)((k >> 3) + 1);
+    *K = -(-348 + (int)(index << 3));
+    diyfp c = {CP_F[index], CP_E[index]};
+    diyfp w = mul(normalize(v), c), wp = mul(pl, c), wm = mul(mi, c);
+    wm.f++;
+    wp.f--;
+    return digit_gen(w, wp, wp.f - wm.f, buf, K);
+}
+
+static char *write_exponent(char *p, int x) {
+    *p++ = 'e';
+    *p++ = x < 0 ? '-' : '+';
+    if (x < 0) x = -x;
+    if (x >= 100) {
+        *p++ = (char)('0' + x / 100);
+        x %= 100;
+    }
+    *p++ = (char)('0' + x / 10);
+    *p++ = (char)('0' + x % 10);
+    return p;
+}
+
+/* A finite double as Python's repr lays it out. */
+static char *write_double(char *p, uint64_t bits) {
+    char buf[48];
+    int K, len, x, i;
+    if (bits >> 63) *p++ = '-';
+    if ((bits << 1) == 0) {
+        memcpy(p, "0.0", 3);
+        return p + 3;
+    }
+    len = grisu2(bits & ~(1ull << 63), buf, &K);
+    x = len + K - 1; /* decimal exponent of the first digit */
+    if (x < -4 || x >= 16) {
+        *p++ = buf[0];
+        if (len > 1) {
+            *p++ = '.';
+            memcpy(p, buf + 1, 24); /* fixed size: inlined; the cell has the room */
+            p += len - 1;
+        }
+        return write_exponent(p, x);
+    }
+    if (x < 0) {
+        *p++ = '0';
+        *p++ = '.';
+        for (i = 0; i < -x - 1; i++) *p++ = '0';
+        memcpy(p, buf, 24);
+        return p + len;
+    }
+    if (len <= x + 1) {
+        memcpy(p, buf, 24);
+        p += len;
+        for (i = len; i <= x; i++) *p++ = '0';
+        memcpy(p, ".0", 2);
+        return p + 2;
+    }
+    memcpy(p, buf, 24);
+    p += x + 1;
+    *p++ = '.';
+    memcpy(p, buf + x + 1, 24);
+    return p + len - x - 1;
+}
+
+static char *write_int(char *p, int64_t v) {
+    char buf[24];
+    int n = 0;
+    uint64_t u = v < 0 ? (uint64_t)0 - (uint64_t)v : (uint64_t)v;
+    if (v < 0) *p++ = '-';
+    do {
+        buf[n++] = (char)('0' + u % 10);
+        u /= 10;
+    } while (u);
+    while (n) *p++ = buf[--n];
+    return p;
+}
+
+typedef struct {
+    uint64_t bits;
+    const char *text;
+    long len;
+} last_cell;
+
+long dmeda_csv_rows(int ncols, long nrows, const char *const *cols, const long *strides,
+                    const int *kinds, char *out, long *bad) {
+    char *p = out;
+    last_cell *last = calloc((size_t)(ncols > 0 ? ncols : 1), sizeof(last_cell));
+    if (!last) return -2;
+    for (long r = 0; r < nrows; r++) {
+        for (int c = 0; c < ncols; c++) {
+            if (c) *p++ = ',';
+            const char *cell = cols[c] + r * strides[c];
+            uint64_t bits;
+            memcpy(&bits, cell, 8);
+            if (kinds[c]) {
+                int64_t iv;
+                memcpy(&iv, cell, 8);
+                p = write_int(p, iv);
+                continue;
+            }
+            if ((bits & 0x7FF0000000000000ull) == 0x7FF0000000000000ull) {
+                *bad = r * ncols + c;
+                free(last);
+                return -1;
+            }
+            if (r && last[c].bits == bits) { /* a held value: the same text again */
+                memcpy(p, last[c].text, (size_t)last[c].len);
+                last[c].text = p;
+                p += last[c].len;
+                continue;
+            }
+            char *start = p;
+            p = write_double(p, bits);
+            last[c].bits = bits;
+            last[c].text = start;
+            last[c].len = (long)(p - start);
+        }
+        *p++ = '\n';
+    }
+    free(last);
+    return (long)(p - out);
+}
