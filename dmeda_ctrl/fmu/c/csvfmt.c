@@ -64,10 +64,40 @@ static diyfp normalize(diyfp x) {
     return x;
 }
 
+static const char DIGITS2[201] = "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
+                                 "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
+                                 "8081828384858687888990919293949596979899";
+
 static int count_digits32(uint32_t n) {
-    int k = 1;
-    while (k < 10 && n >= P10_32[k]) k++;
-    return k;
+    int t = ((32 - __builtin_clz(n | 1)) * 1233) >> 12; /* floor(log10(2) bits), maybe one low */
+    return t - (n < P10_32[t]) + 1;
+}
+
+/* Exactly eight digits of v < 10^8 (leading zeros kept) into buf[0..7]. */
+static void write_u32_fixed8(char *buf, uint32_t v) {
+    uint32_t hi = v / 10000, lo = v - 10000 * hi;
+    uint32_t a = hi / 100, b = hi - 100 * a, c = lo / 100, d = lo - 100 * c;
+    memcpy(buf, DIGITS2 + 2 * a, 2);
+    memcpy(buf + 2, DIGITS2 + 2 * b, 2);
+    memcpy(buf + 4, DIGITS2 + 2 * c, 2);
+    memcpy(buf + 6, DIGITS2 + 2 * d, 2);
+}
+
+/* The n decimal digits of v into buf[0..n-1], two at a time. */
+static void write_u32(char *buf, uint32_t v, int n) {
+    char *p = buf + n;
+    while (v >= 100) {
+        uint32_t q = v / 100;
+        p -= 2;
+        memcpy(p, DIGITS2 + 2 * (v - 100 * q), 2);
+        v = q;
+    }
+    if (v >= 10) {
+        p -= 2;
+        memcpy(p, DIGITS2 + 2 * v, 2);
+    } else {
+        *--p = (char)('0' + v);
+    }
 }
 
 static void grisu_round(char *buf, int len, uint64_t delta, uint64_t rest, uint64_t ten_kappa,
@@ -107,10 +137,7 @@ static int digit_gen(diyfp w, diyfp mp, uint64_t delta, char *buf, int *K) {
     if (delta < one && p2 > delta) {
         /* no stop within the integer part (rest >= p2 > delta): all its digits at once */
         len = kappa;
-        for (int i = len - 1; i >= 0; i--) {
-            buf[i] = (char)('0' + p1 % 10);
-            p1 /= 10;
-        }
+        write_u32(buf, p1, len);
         kappa = 0;
     }
     while (kappa > 0) {
@@ -122,6 +149,36 @@ static int digit_gen(diyfp w, diyfp mp, uint64_t delta, char *buf, int *K) {
             *K += kappa;
             grisu_round(buf, len, delta, rest, (uint64_t)P10_32[kappa] << shift, wp_w);
             return len;
+        }
+    }
+    /* Eight fractional digits at once where none of them can end the digits: with
+       D = floor(p2 10^8 / one), R = p2 10^8 mod one, the remainder after j of them times
+       10^(8-j) is (D mod 10^(8-j)) one + R, so if delta 10^8 < one and R >= delta 10^8
+       no remainder is below its delta 10^j (the loop below would not stop). */
+    while (len + 8 <= 24) {
+        unsigned __int128 dm = (unsigned __int128)delta * 100000000u;
+        if (dm >= one) break;
+        unsigned __int128 q = (unsigned __int128)p2 * 100000000u;
+        uint64_t rem = (uint64_t)q & mask;
+        if (rem < (uint64_t)dm) break;
+        write_u32_fixed8(buf + len, (uint32_t)(q >> shift));
+        len += 8;
+        kappa -= 8;
+        p2 = rem;
+        delta = (uint64_t)dm;
+    }
+    if (len + 4 <= 24 && (unsigned __int128)delta * 10000u < one) { /* the same, four digits */
+        uint64_t dm = delta * 10000u; /* < one */
+        unsigned __int128 q = (unsigned __int128)p2 * 10000u;
+        uint64_t rem = (uint64_t)q & mask;
+        if (rem >= dm) {
+            uint32_t v = (uint32_t)(q >> shift);
+            memcpy(buf + len, DIGITS2 + 2 * (v / 100), 2);
+            memcpy(buf + len + 2, DIGITS2 + 2 * (v % 100), 2);
+            len += 4;
+            kappa -= 4;
+            p2 = rem;
+            delta = dm;
         }
     }
     for (;;) {
