@@ -51,8 +51,10 @@ def test_peer_benchmark_states_why_libcosim_is_missing(monkeypatch, tmp_path):
         "fmpy_vs_dmeda_max_difference",
         "csv_columns",
         "csv_fraction_of_stepping",
+        "csv_values_per_second",
     }
     assert row["csv_columns"] == 1 + 2 + 2 + 2 and row["csv_fraction_of_stepping"] > 0  # time + Real outputs
+    assert row["csv_values_per_second"] > 0 and out["csv_formatter"] == "compiled"
     assert row["fmpy_vs_dmeda_max_difference"] == 0.0 and row["dmeda"]["us_per_step"] > 0
 
 

@@ -424,6 +424,7 @@ def _peer_rows(peers: dict[str, Any]) -> list[dict[str, Any]]:
                 "libcosim_us_per_step": row.get("libcosim", {}).get("us_per_step"),
                 "dmeda_to_libcosim": row.get("ratio_to_libcosim"),
                 "csv_fraction_of_stepping": row.get("csv_fraction_of_stepping"),
+                "csv_values_per_second": row.get("csv_values_per_second"),
                 "fmpy_vs_dmeda_max_difference": row["fmpy_vs_dmeda_max_difference"],
             }
         )

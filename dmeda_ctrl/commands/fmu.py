@@ -14,7 +14,8 @@
                                 [--tolerance TOL] [--timeout S] [--set NAME=VALUE ...] [--csv F] [--json]
     dmeda fmu cosim FILE.fmu [--duration T] [--step H] [--reference ...] [--map NAME=FMUNAME ...]
                              [--solver rk4|cvode] [--tolerance TOL] [--me-step H] [--timeout S] [--json]
-    dmeda fmu cosim --system FILE.toml|.ssd|.ssp [--duration T] [--step H] [--order ...] [--csv F] [--json]
+    dmeda fmu cosim --system FILE.toml|.ssd|.ssp [--duration T] [--step H] [--order ...] [--record PATTERN ...]
+                    [--csv FILE.csv|.npz|.mat] [--plot FILE.png|.svg] [--out DIR [--force]] [--json]
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import argparse
 import sys
 from typing import Any
 
-from ..cli import ArgumentParser, _common_options, emit, nonnegative_float, positive_float
+from ..cli import ArgumentParser, _common_options, add_output_file, emit, nonnegative_float, positive_float
 from ..errors import FMUInputError
 from . import config_from_args
 from .model_options import (
@@ -155,7 +156,7 @@ def _simulation_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--set", action="append", metavar="NAME=VALUE", help="start value (repeatable; arrays: 1,2,3)"
     )
-    p.add_argument("--csv", metavar="FILE", help="write the result table as CSV")
+    p.add_argument("--csv", metavar="FILE", help="write the result table: .csv, .npz or .mat (by the suffix)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     _cosim_arguments(sub, common)
 
@@ -209,8 +210,26 @@ def _cosim_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
         help="--system: FMU outputs to record, as instance.output patterns (default: the connected "
         "outputs and the Float64/Real ones)",
     )
+    add_output_file(
+        p,
+        "--csv",
+        metavar="FILE",
+        help="write the recorded outputs; the suffix chooses the format: .csv (every float exact), "
+        ".npz (NumPy) or .mat (MATLAB v5)",
+    )
+    add_output_file(
+        p,
+        "--plot",
+        metavar="FILE",
+        help="--system: plot the recorded outputs, one axis per unit (.png or .svg, by the suffix)",
+    )
     p.add_argument(
-        "--csv", metavar="FILE", help="write the recorded outputs as CSV (.npz: NumPy arrays, by the suffix)"
+        "--out",
+        metavar="DIR",
+        help="--system: write a summary folder (index.html, result.csv, signals.png, summary.json)",
+    )
+    p.add_argument(
+        "--force", action="store_true", help="with --out: replace DIR if it holds earlier output of dmeda"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
@@ -381,10 +400,18 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def _write_csv(path: str, columns: dict[str, Any]) -> None:
-    """Write the columns atomically: CSV, or ``.npz`` when *path* ends so."""
+    """Write the columns atomically: ``.csv``, ``.npz`` or ``.mat`` by the suffix."""
     from ..fmu.results import write_columns
 
     write_columns(path, columns)
+
+
+def _check_result_file(args: argparse.Namespace) -> None:
+    """Refuse an unknown ``--csv`` suffix before any work (exit 2 naming the valid ones)."""
+    if getattr(args, "csv", None):
+        from ..fmu.results import result_format
+
+        result_format(args.csv, "--csv")
 
 
 def _final(res: Any) -> dict[str, Any]:
@@ -401,6 +428,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from ..fmu.simulate import result_columns, simulate_with_fmpy
 
     starts = _pairs(args.set, "--set")
+    _check_result_file(args)
     res = simulate_with_fmpy(
         args.fmu,
         duration=args.duration,
@@ -458,15 +486,18 @@ def _system(args: argparse.Namespace, config: Any) -> int:
         overrides["coupling"] = args.coupling
     if args.record:
         overrides["record"] = tuple(args.record)
+    _check_result_file(args)
+    _check_report_options(args)
     system, defaults = load_system(args.system, config, **overrides)
     with system:
         duration = args.duration if args.duration is not None else defaults.get("duration", 10.0)
         step = args.step if args.step is not None else defaults.get("step", 1e-3)
+        units = _units(system) if args.plot or args.out else {}
         res = system.run(duration, step, start_time=float(defaults.get("start_time", 0.0)))
-    payload = {"system": args.system, **res.to_dict(), "csv": args.csv}
+    payload = {"system": args.system, **res.to_dict(), "csv": args.csv, "plot": args.plot, "out": args.out}
     discarded = res.stopped is not None and res.stopped["kind"] == "discard"
-    if args.csv and not discarded:
-        _write_csv(args.csv, res.columns())
+    if not discarded:
+        _write_outputs(args, res, units)
     if res.stopped is not None:
         sys.stderr.write(f"dmeda fmu cosim: stopped early: {res.stopped['message']}\n")
 
@@ -481,6 +512,42 @@ def _system(args: argparse.Namespace, config: Any) -> int:
 
     emit(args, payload, text)
     return 1 if discarded else 0
+
+
+def _check_report_options(args: argparse.Namespace) -> None:
+    """Refuse an unknown ``--plot`` suffix and an ``--out`` folder that may not be written (exit 2)."""
+    if args.plot:
+        from ..fmu.cosim_report import plot_format
+
+        plot_format(args.plot, "--plot")
+    if args.force and not args.out:
+        raise FMUInputError("--force goes with --out DIR (it replaces an earlier dmeda output folder)")
+    if args.out:
+        from ..io import check_output_directory
+
+        check_output_directory(args.out, args.force)
+
+
+def _units(system: Any) -> dict[str, str]:
+    from ..fmu.cosim_report import signal_units
+
+    return signal_units(system.blocks.values(), system.connections)
+
+
+def _write_outputs(args: argparse.Namespace, res: Any, units: dict[str, str]) -> None:
+    """``--csv``, ``--plot`` and ``--out`` of a system run (each refuses a non-finite value)."""
+    if args.csv:
+        _write_csv(args.csv, res.columns())
+    if args.plot:
+        from ..fmu.cosim_report import write_plot
+
+        write_plot(args.plot, res, units, title=args.system)
+    if args.out:
+        from ..fmu.cosim_report import write_summary
+        from ..io import output_directory
+
+        with output_directory(args.out, "dmeda fmu cosim", args.force) as tmp:
+            write_summary(tmp, res, units, args.system)
 
 
 def _check_plant_solver(args: argparse.Namespace, step: float) -> None:
@@ -533,7 +600,11 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
         raise FMUInputError("give a plant FMU or --system FILE")
     if args.record:
         raise FMUInputError("--record applies to --system (the plant mode records the robot's states)")
+    for flag in ("plot", "out", "force"):
+        if getattr(args, flag):
+            raise FMUInputError(f"--{flag} applies to --system (dmeda fmu cosim --system FILE)")
     mapping = _pairs(args.map, "--map")
+    _check_result_file(args)
     duration = 10.0 if args.duration is None else args.duration
     step = 1e-3 if args.step is None else args.step
     _check_plant_solver(args, step)

@@ -137,12 +137,13 @@ def _prepared(columns: Mapping[str, Any]) -> tuple[list[np.ndarray], bool]:
 
 
 def _refuse_nonfinite(names: list[str], arrays: list[np.ndarray], row: int, col: int) -> None:
-    time = arrays[0] if names and names[0] == "time" else None
-    at = f" at t = {float(time[row]):.6g} s" if time is not None and time.dtype.kind == "f" else ""
-    t = float(time[row]) if at else None
+    t: float | None = None
+    if names and names[0] == "time" and arrays[0].dtype.kind == "f":
+        t = float(arrays[0][row])
+    at = f" at t = {t:.6g} s" if t is not None else ""
     raise DivergenceError(
         f"non-finite value ({arrays[col][row]}) of {names[col]}{at} (row {row + 1}): "
-        "no result table is written for a diverged run",
+        "nothing is written for a diverged run",
         t=t,
         reason=f"non-finite {names[col]}",
     )
@@ -210,7 +211,7 @@ def csv_parts(columns: Mapping[str, Any]) -> tuple[bytes, Any]:
         _refuse_nonfinite(names, arrays, *divmod(int(bad.value), len(arrays)))
     if size < 0:
         raise MemoryError("the CSV formatter could not allocate its scratch space")
-    return head, memoryview(out)[:size]
+    return head, out.data[:size]
 
 
 def _python_rows(names: list[str], arrays: list[np.ndarray]) -> str:

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from .blocks import FMUBlock
+from .csvwrite import formatter_status
 from .system import System, SystemOptions
 
 __all__ = [
@@ -170,6 +171,7 @@ def run_dmeda(spec: PeerSystem, duration: float, step: float, csv: Path | None =
         res.to_csv(csv)
         out["csv_cpu_seconds"] = time.process_time() - cpu
         out["csv_columns"] = len(res.columns())
+        out["csv_rows"] = int(res.time.size)
     return out
 
 
@@ -413,8 +415,9 @@ def peer_benchmark(
     -------
     dict
         Per system: ``us_per_step`` and ``wall_us_per_step`` per engine, ``ratio_to_libcosim``,
-        ``csv_fraction_of_stepping`` (CPU time of writing dmeda's result as CSV over its
-        stepping loop's, target ≤ 0.2) and ``csv_columns``,
+        ``csv_fraction_of_stepping`` (CPU time of writing dmeda's result as CSV, atomically,
+        over its stepping loop's, target ≤ 0.2), ``csv_columns`` and ``csv_values_per_second``;
+        ``csv_formatter`` (``compiled`` or why the Python fallback wrote),
         ``fmpy_vs_dmeda_max_difference`` (connected values), and ``skipped`` (reasons).
     """
     skipped: dict[str, str] = {}
@@ -425,6 +428,7 @@ def peer_benchmark(
     else:
         specs.append(chain)
     csv = Path(folder) / "peer_result.csv"
+    formatter = formatter_status()  # compiled once per process: before the timed writes
     engines: dict[str, Any] = {
         "dmeda": lambda spec, duration, step: run_dmeda(spec, duration, step, csv),
         "fmpy_loop": run_fmpy,
@@ -435,6 +439,7 @@ def peer_benchmark(
     else:
         engines["libcosim"] = run_libcosim
     out: dict[str, Any] = {"duration": duration, "step": step, "systems": {}, "skipped": skipped}
+    out["csv_formatter"] = formatter
     for spec in specs:
         best: dict[str, dict[str, Any]] = {}
         for _ in range(max(1, int(repeats))):
@@ -452,6 +457,7 @@ def peer_benchmark(
         dm = best["dmeda"]
         row["csv_columns"] = dm["csv_columns"]
         row["csv_fraction_of_stepping"] = dm["csv_cpu_seconds"] / dm["cpu_seconds"]
+        row["csv_values_per_second"] = dm["csv_columns"] * dm["csv_rows"] / dm["csv_cpu_seconds"]
         d, f = dm["values"], best["fmpy_loop"]["values"]
         row["fmpy_vs_dmeda_max_difference"] = max(float(np.max(np.abs(d[k] - f[k]))) for k in d)
         if "libcosim" in row:

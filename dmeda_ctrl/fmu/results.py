@@ -32,6 +32,7 @@ __all__ = [
     "csv_text",
     "write_columns",
     "result_format",
+    "require_finite_columns",
     "RESULT_FORMATS",
 ]
 
@@ -221,7 +222,7 @@ def write_columns(path: str | os.PathLike[str], columns: Mapping[str, Any]) -> N
             fh.write(body)
         return
     arrays: dict[str, Any] = {k: np.asarray(v) for k, v in columns.items()}
-    _check_columns_finite(arrays)
+    require_finite_columns(arrays)
     if fmt == "mat":
         arrays = _mat_variables(arrays)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
@@ -233,7 +234,20 @@ def write_columns(path: str | os.PathLike[str], columns: Mapping[str, Any]) -> N
             savemat(fh, arrays, format="5", oned_as="column", do_compression=False)
 
 
-def _check_columns_finite(arrays: Mapping[str, np.ndarray]) -> None:
+def require_finite_columns(arrays: Mapping[str, Any]) -> None:
+    """Raise :class:`DivergenceError` at the first NaN or infinity of a float column.
+
+    Parameters
+    ----------
+    arrays : mapping
+        Column name -> 1-D array; ``time``, if present, dates the message.
+
+    Raises
+    ------
+    DivergenceError
+        Naming the column, its value, the row and the time.
+    """
+    arrays = {k: np.asarray(v) for k, v in arrays.items()}
     time_ = arrays.get("time")
     for name, a in arrays.items():
         if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
@@ -241,7 +255,7 @@ def _check_columns_finite(arrays: Mapping[str, np.ndarray]) -> None:
             at = f" at t = {float(time_[row]):.6g} s" if time_ is not None and name != "time" else ""
             raise DivergenceError(
                 f"non-finite value ({a[row]}) of {name}{at} (row {row + 1}): "
-                "no result file is written for a diverged run",
+                "nothing is written for a diverged run",
                 reason=f"non-finite {name}",
             )
 

@@ -1,0 +1,90 @@
+"""``dmeda fmu cosim --system``: the result file (.csv/.npz/.mat), ``--plot`` and ``--out``."""
+
+from __future__ import annotations
+
+import json
+
+import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
+import numpy as np
+
+
+def _robot_system(tmp_path) -> str:
+    """The plant FMU (FMI 2 CS) and the DME-DA controller as a native block, 0.2 s at 1 ms."""
+    (tmp_path / "robot.fmu").write_bytes(cache.plant_fmu(2).read_bytes())
+    lines = [
+        "[fmus]",
+        'plant = "robot.fmu"',
+        "[blocks]",
+        'ctrl = { kind = "dmeda-controller", reference = "line" }',
+    ]
+    for n in ("x", "y", "theta", "v", "omega"):
+        lines += ["[[connections]]", f'from = "plant.{n}"', f'to = "ctrl.{n}"']
+    for n in ("tau_r", "tau_l"):
+        lines += ["[[connections]]", f'from = "ctrl.{n}"', f'to = "plant.{n}"']
+    lines += ["[simulation]", "step = 1e-3", "duration = 0.2"]
+    toml = tmp_path / "sys.toml"
+    toml.write_text("\n".join(lines) + "\n")
+    return str(toml)
+
+
+def test_csv_mat_plot_and_summary_folder_hold_the_same_numbers(cli, tmp_path):
+    """The CSV reads back bit for bit what the .mat holds; the plot and the folder are written."""
+    from scipy.io import loadmat
+
+    toml = _robot_system(tmp_path)
+    csv, mat, svg, out = tmp_path / "r.csv", tmp_path / "r.mat", tmp_path / "p.svg", tmp_path / "run"
+    proc = cli(
+        "fmu", "cosim", "--system", toml, "--csv", str(csv), "--plot", str(svg), "--out", str(out), "--json"
+    )
+    assert proc.returncode == 0, proc.stderr
+    payload = json.loads(proc.stdout)
+    assert payload["plot"] == str(svg) and payload["out"] == str(out) and payload["samples"] == 201
+    proc = cli("fmu", "cosim", "--system", toml, "--csv", str(mat))
+    assert proc.returncode == 0, proc.stderr
+    lines = csv.read_text().splitlines()
+    header = lines[0].split(",")
+    assert header == [
+        "time",
+        "plant.x",
+        "plant.y",
+        "plant.theta",
+        "plant.v",
+        "plant.omega",
+        "ctrl.tau_r",
+        "ctrl.tau_l",
+    ]
+    m = loadmat(mat)
+    assert [str(c[0]) for c in m["column_names"].ravel()] == header
+    table = [line.split(",") for line in lines[1:]]
+    for j, name in enumerate(header):
+        back = np.array([float(r[j]) for r in table])
+        assert back.tobytes() == m[name.replace(".", "_")].ravel().tobytes(), name  # the same run twice
+    assert np.ptp(m["ctrl_tau_r"]) > 0 and svg.read_bytes().startswith(b"<?xml")
+    assert sorted(p.name for p in out.iterdir()) == [
+        ".dmeda-output.json", "index.html", "result.csv", "signals.png", "summary.json",
+    ]  # fmt: skip
+    assert (out / "result.csv").read_text() == csv.read_text()
+    units = json.loads((out / "summary.json").read_text())["units"]
+    assert units["plant.x"] == "m" and units["ctrl.tau_r"] == "N.m"  # the controller's: its FMU target's
+    proc = cli("fmu", "cosim", "--system", toml, "--out", str(out))
+    assert proc.returncode == 2 and "pass --force" in proc.stderr  # before running: nothing changed
+    assert (out / "result.csv").read_text() == csv.read_text()
+
+
+def test_unknown_formats_and_misplaced_options_exit_2_before_running(cli, tmp_path):
+    toml = _robot_system(tmp_path)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    for argv, message in [
+        (
+            ["--system", toml, "--csv", str(tmp_path / "r.txt")],
+            "unknown result format '.txt'; the suffix chooses it: .csv, .npz, .mat",
+        ),
+        (
+            ["--system", toml, "--plot", str(tmp_path / "p.pdf")],
+            "unknown figure format '.pdf'; the suffix chooses it: .png, .svg",
+        ),
+        ([str(tmp_path / "robot.fmu"), "--plot", str(tmp_path / "p.png")], "--plot applies to --system"),
+    ]:
+        proc = cli("fmu", "cosim", *argv)
+        assert proc.returncode == 2 and message in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
