@@ -124,6 +124,7 @@ def test_every_float_reads_back_bit_for_bit(tmp_path, monkeypatch, compiled):
         monkeypatch.setattr(csvwrite, "_library", lambda: "switched off in the test")
     elif csvwrite.formatter_status() != "compiled":
         pytest.fail(f"the compiled CSV formatter is unavailable: {csvwrite.formatter_status()}")
+    monkeypatch.setattr(csvwrite, "CHUNK_BYTES", 50_000)  # blocks of 390 rows
     v = _hard_doubles(4000, seed=11)
     cols = {"time": np.arange(v.size) * 1e-3, "x": v, "neg": -v[::-1].copy(), "strided": np.c_[v, v][:, 1]}
     write_columns(tmp_path / "r.csv", cols)
@@ -194,3 +195,24 @@ def test_mat_names_that_clash_and_unknown_suffixes_are_refused(tmp_path):
     with pytest.raises(FMUInputError, match=r"unknown result format '\(no suffix\)'"):
         write_columns(tmp_path / "r", {"time": np.zeros(2)})
     assert result_format("R.CSV") == "csv" and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_blocks_of_rows_join_to_the_same_text_and_date_a_late_non_finite_value(monkeypatch, compiled):
+    """csv_chunks formats into a reused buffer block by block: the same text for any block size."""
+    from dmeda_ctrl.fmu import csvwrite
+
+    if not compiled:
+        monkeypatch.setattr(csvwrite, "_library", lambda: "switched off in the test")
+    v = _hard_doubles(200, seed=2)
+    cols = {"time": np.arange(v.size) * 0.25, "x": v, "held": np.repeat([1.5, -0.0], [100, v.size - 100])}
+    whole = csvwrite.csv_bytes(cols)  # one block
+    pieces = [bytes(p) for p in csvwrite.csv_chunks(cols, chunk_bytes=200)]  # 2 rows of 3 cells a block
+    assert len(pieces) == 1 + (v.size + 1) // 2 and b"".join(pieces) == whole
+    monkeypatch.setattr(csvwrite, "CHUNK_BYTES", 1000)
+    assert csvwrite.csv_bytes(cols) == whole  # many blocks of the reused buffer, each copied in time
+    assert whole.decode().splitlines()[101].split(",")[2] == "-0.0"
+    cols["x"] = cols["x"].copy()
+    cols["x"][150] = -np.inf
+    with pytest.raises(DivergenceError, match=r"\(-inf\) of x at t = 37\.5 s \(row 151\)"):
+        [bytes(p) for p in csvwrite.csv_chunks(cols, chunk_bytes=200)]

@@ -25,7 +25,7 @@ import os
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -33,10 +33,13 @@ import numpy as np
 
 from dmeda_ctrl.errors import DivergenceError
 
-__all__ = ["csv_bytes", "csv_parts", "formatter_status", "cached_powers"]
+__all__ = ["csv_bytes", "csv_chunks", "formatter_status", "cached_powers", "MAX_CELL", "CHUNK_BYTES"]
 
 #: Bytes the formatter may use per value, comma included ("-1.2345678901234567e-308," is 25).
 MAX_CELL = 32
+
+#: Size of the buffer a block of rows is formatted into [bytes] (:func:`csv_chunks`).
+CHUNK_BYTES = 1 << 20
 
 _FIRST_POWER, _POWER_STEP, _N_POWERS = -348, 8, 87
 
@@ -175,53 +178,75 @@ def csv_bytes(columns: Mapping[str, Any]) -> bytes:
     >>> csv_bytes({"time": np.array([0.0, 0.1]), "y": np.array([-0.0, 1e-300])}).decode()
     'time,y\\n0.0,-0.0\\n0.1,1e-300\\n'
     """
-    head, body = csv_parts(columns)
-    return head + bytes(body)
+    return b"".join(bytes(piece) for piece in csv_chunks(columns))  # copied: the buffer is reused
 
 
-def csv_parts(columns: Mapping[str, Any]) -> tuple[bytes, Any]:
-    """The header line and the rows of :func:`csv_bytes`, the rows without a copy.
+def csv_chunks(columns: Mapping[str, Any], chunk_bytes: int | None = None) -> Iterator[Any]:
+    """The text of :func:`csv_bytes` in pieces: the header line, then blocks of rows.
+
+    The rows are formatted into one reused buffer of about *chunk_bytes*, so writing a long
+    run needs no second copy of it in memory.  Write each piece before asking for the next.
+    A NaN or infinity raises when its block is formatted: write into a temporary file
+    (:func:`dmeda_ctrl.io.atomic_path`) so that nothing is left of the table.
 
     Parameters
     ----------
     columns : mapping
         As for :func:`csv_bytes`.
+    chunk_bytes : int, optional
+        Buffer size of a block of rows [bytes] (default :data:`CHUNK_BYTES`).
 
-    Returns
-    -------
-    (bytes, buffer)
-        The header line; the rows as a bytes-like object (written as it is).
+    Yields
+    ------
+    bytes-like
+        The header line, then the blocks (views of the buffer: valid until the next one).
+
+    Raises
+    ------
+    DivergenceError
+        A float column holds a NaN or infinity.
     """
     names = list(columns)
     arrays, numeric = _prepared(columns)
     n = arrays[0].size if arrays else 0
     if any(a.size != n for a in arrays):
         raise ValueError(f"CSV columns differ in length: {sorted({a.size for a in arrays})}")
-    head = (",".join(_quoted_name(k) for k in names) + "\n").encode()
+    yield (",".join(_quoted_name(k) for k in names) + "\n").encode()
+    if not arrays or n == 0:
+        return
     lib = _library()
-    if not numeric or isinstance(lib, str) or not arrays:
-        return head, _python_rows(names, arrays).encode()
-    out = np.empty(n * (MAX_CELL * len(arrays) + 1) + 64, dtype=np.uint8)  # 64: csvfmt.c
-    ptrs = (ctypes.c_void_p * len(arrays))(*[a.ctypes.data for a in arrays])
+    row_bytes = MAX_CELL * len(arrays) + 1
+    rows = max(1, int(CHUNK_BYTES if chunk_bytes is None else chunk_bytes) // row_bytes)
+    if not numeric or isinstance(lib, str):
+        for r0 in range(0, n, rows):
+            yield _python_rows(names, arrays, r0, min(n, r0 + rows)).encode()
+        return
+    out = np.empty(min(rows, n) * row_bytes + 64, dtype=np.uint8)  # 64: csvfmt.c's fixed copies
     strides = (ctypes.c_long * len(arrays))(*[a.strides[0] for a in arrays])
     kinds = (ctypes.c_int * len(arrays))(*[int(a.dtype.kind != "f") for a in arrays])
+    ptrs = (ctypes.c_void_p * len(arrays))()
     bad = ctypes.c_long(-1)
-    size = lib(len(arrays), n, ptrs, strides, kinds, out.ctypes.data, ctypes.byref(bad))
-    if size == -1:
-        _refuse_nonfinite(names, arrays, *divmod(int(bad.value), len(arrays)))
-    if size < 0:
-        raise MemoryError("the CSV formatter could not allocate its scratch space")
-    return head, out.data[:size]
+    for r0 in range(0, n, rows):
+        for j, a in enumerate(arrays):
+            ptrs[j] = a.ctypes.data + r0 * a.strides[0]
+        size = lib(len(arrays), min(rows, n - r0), ptrs, strides, kinds, out.ctypes.data, ctypes.byref(bad))
+        if size == -1:
+            row, col = divmod(int(bad.value), len(arrays))
+            _refuse_nonfinite(names, arrays, r0 + row, col)
+        if size < 0:
+            raise MemoryError("the CSV formatter could not allocate its scratch space")
+        yield out.data[:size]
 
 
-def _python_rows(names: list[str], arrays: list[np.ndarray]) -> str:
-    """The rows by Python's formatting (``repr`` of each float: the shortest exact digits)."""
+def _python_rows(names: list[str], arrays: list[np.ndarray], r0: int, r1: int) -> str:
+    """Rows ``r0:r1`` by Python's formatting (``repr`` of each float: the shortest exact digits)."""
     fmts, lists = [], []
-    for j, a in enumerate(arrays):
+    for j, full in enumerate(arrays):
+        a = full[r0:r1]
         if a.dtype.kind == "f":
             finite = np.isfinite(a)
             if not finite.all():
-                _refuse_nonfinite(names, arrays, int(np.argmin(finite)), j)
+                _refuse_nonfinite(names, arrays, r0 + int(np.argmin(finite)), j)
             fmts.append("%r")
             lists.append(a.tolist())
         elif a.dtype.kind in "iu":
@@ -231,8 +256,7 @@ def _python_rows(names: list[str], arrays: list[np.ndarray]) -> str:
             fmts.append("%s")
             lists.append([_cell(x) for x in a.tolist()])
     fmt = ",".join(fmts)
-    body = "\n".join([fmt % row for row in zip(*lists)])
-    return body + "\n" if body else ""
+    return "\n".join([fmt % row for row in zip(*lists)]) + "\n"
 
 
 def _quoted_name(name: str) -> str:

@@ -22,7 +22,7 @@ import numpy as np
 from dmeda_ctrl.errors import DivergenceError, FMUInputError, SimulationError
 from dmeda_ctrl.io import atomic_path
 
-from .csvwrite import csv_bytes, csv_parts
+from .csvwrite import csv_bytes, csv_chunks
 from .values import flat_columns
 
 __all__ = [
@@ -216,10 +216,9 @@ def write_columns(path: str | os.PathLike[str], columns: Mapping[str, Any]) -> N
     """
     fmt = result_format(path)
     if fmt == "csv":
-        head, body = csv_parts(columns)  # refuses non-finite values before anything is written
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            fh.write(head)
-            fh.write(body)
+            for piece in csv_chunks(columns):  # a non-finite value raises: the temporary goes
+                fh.write(piece)
         return
     arrays: dict[str, Any] = {k: np.asarray(v) for k, v in columns.items()}
     require_finite_columns(arrays)
