@@ -26,7 +26,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from dmeda_ctrl.errors import FMUInputError
-from dmeda_ctrl.io import atomic_path, atomic_write_bytes, atomic_write_text, dumps_json
+from dmeda_ctrl.io import atomic_write_bytes, atomic_write_text, dumps_json
+from dmeda_ctrl.models.plots import save_figure
 
 from .blocks import FMUBlock
 from .results import SystemResult, require_finite_columns, write_columns
@@ -174,17 +175,16 @@ def result_figure(result: SystemResult, units: Mapping[str, str], title: str = "
     return fig
 
 
-def _figure_bytes(fig: Figure, fmt: str) -> bytes:
+def _png_bytes(fig: Figure) -> bytes:
     buf = io.BytesIO()
-    metadata = {"Date": None} if fmt == "svg" else {"Software": None}
-    fig.savefig(buf, format=fmt, dpi=110, metadata=metadata)
+    fig.savefig(buf, format="png", dpi=110)
     return buf.getvalue()
 
 
 def write_plot(
     path: str | os.PathLike[str], result: SystemResult, units: Mapping[str, str], title: str = ""
 ) -> None:
-    """Write :func:`result_figure` atomically as PNG or SVG (by the suffix).
+    """Write :func:`result_figure` atomically as PNG or SVG, by the suffix (:func:`~dmeda_ctrl.models.plots.save_figure`).
 
     Parameters
     ----------
@@ -197,10 +197,8 @@ def write_plot(
     title : str
         Figure title.
     """
-    fmt = plot_format(path)
-    data = _figure_bytes(result_figure(result, units, title), fmt)
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(data)
+    plot_format(path)
+    save_figure(result_figure(result, units, title), path, dpi=110)
 
 
 def _signal_rows(cols: Mapping[str, np.ndarray], units: Mapping[str, str]) -> list[dict[str, str]]:
@@ -256,7 +254,7 @@ def write_summary(
     out = Path(folder)
     cols = _numeric_columns(result)
     write_columns(out / "result.csv", result.columns())  # refuses a non-finite value first
-    png = _figure_bytes(result_figure(result, units, Path(system).name), "png")
+    png = _png_bytes(result_figure(result, units, Path(system).name))
     atomic_write_bytes(out / "signals.png", png)
     summary = {"system": system, **result.to_dict(), "units": {k: _unit_of(k, units) for k in cols}}
     atomic_write_text(out / "summary.json", dumps_json(summary, indent=2) + "\n")
