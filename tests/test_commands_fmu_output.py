@@ -84,6 +84,10 @@ def test_unknown_formats_and_misplaced_options_exit_2_before_running(cli, tmp_pa
             "unknown figure format '.pdf'; the suffix chooses it: .png, .svg",
         ),
         ([str(tmp_path / "robot.fmu"), "--plot", str(tmp_path / "p.png")], "--plot applies to --system"),
+        (
+            ["--system", toml, "--out", str(tmp_path / "o"), "--csv", str(tmp_path / "o" / "r.csv")],
+            "is inside --out",
+        ),
     ]:
         proc = cli("fmu", "cosim", *argv)
         assert proc.returncode == 2 and message in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr

@@ -523,8 +523,18 @@ def _check_report_options(args: argparse.Namespace) -> None:
     if args.force and not args.out:
         raise FMUInputError("--force goes with --out DIR (it replaces an earlier dmeda output folder)")
     if args.out:
+        from pathlib import Path
+
         from ..io import check_output_directory
 
+        folder = Path(args.out).resolve()
+        for flag in ("csv", "plot"):
+            path = getattr(args, flag)
+            if path and folder in Path(path).resolve().parents:
+                raise FMUInputError(
+                    f"--{flag} {path} is inside --out {args.out}: the folder holds only what the summary "
+                    "writes (its result.csv and signals.png); write the file elsewhere"
+                )
         check_output_directory(args.out, args.force)
 
 
