@@ -148,7 +148,8 @@ def run_dmeda(spec: PeerSystem, duration: float, step: float, csv: Path | None =
     duration, step : float
         Simulated time and communication step [s].
     csv : path, optional
-        Also write the recorded result there (:meth:`SystemResult.to_csv`) and time it.
+        Also write the recorded result there (:meth:`SystemResult.to_csv`) and time it (the
+        least CPU time of three writes).
 
     Returns
     -------
@@ -166,10 +167,13 @@ def run_dmeda(spec: PeerSystem, duration: float, step: float, csv: Path | None =
         "steps": res.meta["steps"],
         "values": {n: res.outputs[n] for n in sources},
     }
-    if csv is not None:
-        cpu = time.process_time()
-        res.to_csv(csv)
-        out["csv_cpu_seconds"] = time.process_time() - cpu
+    if csv is not None:  # the least CPU time of three writes (one costs about a millisecond)
+        best = float("inf")
+        for _ in range(3):
+            cpu = time.process_time()
+            res.to_csv(csv)
+            best = min(best, time.process_time() - cpu)
+        out["csv_cpu_seconds"] = best
         out["csv_columns"] = len(res.columns())
         out["csv_rows"] = int(res.time.size)
     return out
