@@ -104,19 +104,22 @@ def _hard_doubles(n: int, seed: int) -> np.ndarray:
     """Random bit patterns (every exponent, subnormals), ±0, extremes and powers of two and ten."""
     rng = np.random.default_rng(seed)
     bits = rng.integers(0, 2**64, size=n, dtype=np.uint64)
-    sub = rng.integers(1, 2**52, size=n // 8, dtype=np.uint64)  # subnormals of both signs
+    sub = rng.integers(1, 2**52, size=n // 8, dtype=np.uint64)  # subnormals of both signs, all sizes
+    sub >>= rng.integers(0, 52, size=sub.size, dtype=np.uint64)
+    sub[sub == 0] = 1
     sub[::2] |= np.uint64(1 << 63)
     special = [0.0, -0.0, 5e-324, -5e-324, 2.2250738585072014e-308, 2.225073858507201e-308]
     special += [1.7976931348623157e308, -1.7976931348623157e308, 1e16, 1e15, 1e-5, 1e-4, 0.1, 1 / 3]
     special += [2.0**e for e in range(-1074, 1024, 7)] + [10.0**e for e in range(-323, 309, 3)]
     special += [9007199254740993.0, 4503599627370496.5, 123456789012345680.0]
+    special += [9.9184321656984e-310]  # a subnormal whose shortest digits are fewer than 15
     v = np.concatenate([bits.view(np.float64), sub.view(np.float64), np.array(special)])
     return v[np.isfinite(v)]
 
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
 def test_every_float_reads_back_bit_for_bit(tmp_path, monkeypatch, compiled):
-    """float(text) == value bitwise for 4000 hard values; the text is repr's for nearly all."""
+    """float(text) == value bitwise for 4000 hard values, and the text is repr's (both paths)."""
     from dmeda_ctrl.fmu import csvwrite
     from dmeda_ctrl.fmu.results import write_columns
 
@@ -134,9 +137,7 @@ def test_every_float_reads_back_bit_for_bit(tmp_path, monkeypatch, compiled):
     for j, col in enumerate(cols.values()):
         back = np.array([float(r[j]) for r in table])
         assert np.array_equal(back.view(np.uint64), col.view(np.uint64))
-    texts = [r[1] for r in table]
-    same = sum(t == repr(x) for t, x in zip(texts, v.tolist()))
-    assert same >= 0.98 * v.size  # Grisu2: the shortest digits but for a small fraction
+    assert [r[1] for r in table] == [repr(x) for x in v.tolist()]  # the shortest, closest digits
     assert np.loadtxt(tmp_path / "r.csv", delimiter=",", skiprows=1)[:, 1].tobytes() == v.tobytes()
 
 

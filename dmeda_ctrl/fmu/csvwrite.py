@@ -1,13 +1,14 @@
 """Exact, fast CSV text of recorded columns: a compiled formatter, Python's ``repr`` as fallback.
 
-Every float is written so that reading it back gives the same double bit for bit
-(``float(text) == value``, ``-0.0`` kept): the compiled formatter ``c/csvfmt.c`` uses
-Grisu2 — digits strictly inside the value's rounding interval, the shortest ones for all but
-a small fraction of values (then one digit more) — laid out as Python's ``repr`` lays them
-("0.25", "1e-05", "1.5e+16"); the fallback is ``repr`` itself (shortest round-trip digits).
-Integers and Booleans are written as integers, strings double-quoted.  A NaN or infinity is
-refused before anything is written (:class:`~dmeda_ctrl.errors.DivergenceError` naming the
-column and the row's time): a diverged run writes no table.
+Every float is written as Python's ``repr`` writes it — the shortest decimal digits that read
+back as the same double, bit for bit (``float(text) == value``, ``-0.0`` kept), of those the
+closest — so the text is the same with or without the compiled formatter.  The compiled
+formatter ``c/csvfmt.c`` finds the digits with Grisu3 (64-bit integer arithmetic that proves
+them shortest and closest for all but about 0.5 % of values; those take the C library's
+correctly rounded 15, 16 or 17 digits, the first that read back).  Integers and Booleans are
+written as integers, strings double-quoted.  A NaN or infinity is refused
+(:class:`~dmeda_ctrl.errors.DivergenceError` naming the column and the row's time): a
+diverged run writes no table.
 
 The formatter is compiled once per process with the C compiler of
 :func:`~dmeda_ctrl.fmu.build.find_compiler`, like the stepping loop of :mod:`.cloop`; its
@@ -45,7 +46,7 @@ _FIRST_POWER, _POWER_STEP, _N_POWERS = -348, 8, 87
 
 
 def cached_powers() -> list[tuple[int, int]]:
-    """Grisu's cached powers ``10**k ~ f * 2**e`` (``k = -348, -340, ..., 340``), exactly rounded.
+    """Grisu's cached powers ``10**k ~ f * 2**e`` (``k = -348, -340, ..., 340``), rounded to nearest.
 
     Returns
     -------

@@ -172,9 +172,9 @@ def result_format(path: str | os.PathLike[str], option: str = "--csv") -> str:
 def csv_text(columns: Mapping[str, Any]) -> str:
     """Columns of equal length as CSV text: a header row, then one line per row.
 
-    Every float is written so that it reads back bit for bit (:mod:`.csvwrite`: compiled
-    Grisu2, or ``repr``), integers as such, Booleans as 1/0, strings double-quoted (quotes
-    doubled).
+    Every float is written as Python's ``repr`` writes it, so that it reads back bit for bit
+    (:mod:`.csvwrite`: compiled, or ``repr`` itself), integers as such, Booleans as 1/0,
+    strings double-quoted (quotes doubled).
 
     Parameters
     ----------

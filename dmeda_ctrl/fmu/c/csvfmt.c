@@ -1,11 +1,13 @@
 /* Exact CSV formatting of recorded columns (dmeda_ctrl.fmu.csvwrite).
  *
- * Doubles are written with Grisu2 (F. Loitsch, "Printing floating-point numbers quickly and
- * accurately with integers", PLDI 2010): the digits lie strictly inside the value's rounding
- * interval, so a correctly rounding reader (Python's float, NumPy, strtod) gets the same
- * double back, bit for bit; they are the shortest such digits for all but a small fraction of
- * values (then one digit longer).  The layout is Python's repr: "0.25", "-0.0", "1e-05",
- * "1.5e+16".  The cached powers of ten (CP_F, CP_E) come from csvfmt_pow10.h, which
+ * Doubles are written with their shortest decimal digits that read back as the same double
+ * (of those, the closest): what Python's repr writes, laid out as repr lays it out ("0.25",
+ * "-0.0", "1e-05", "1.5e+16"), so a correctly rounding reader (Python's float, NumPy,
+ * strtod) gets every bit back.  The digits come from Grisu3 (F. Loitsch, "Printing
+ * floating-point numbers quickly and accurately with integers", PLDI 2010, as in Google's
+ * double-conversion), which proves them shortest and closest for all but about 0.5 % of
+ * values; those take the C library's correctly rounded 15, 16 or 17 digits, the first that
+ * read back.  The cached powers of ten (CP_F, CP_E) come from csvfmt_pow10.h, which
  * dmeda_ctrl.fmu.csvwrite generates with exact integer arithmetic.
  *
  * dmeda_csv_rows formats nrows x ncols values (column-major input, one pointer and byte
@@ -15,6 +17,7 @@
  * MAX_CELL (32) bytes per value and 64 more (digits are copied in fixed 24-byte blocks).
  */
 #include <stdint.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -27,26 +30,6 @@ typedef struct {
 
 static const uint32_t P10_32[10] = {1u,      10u,      100u,      1000u,      10000u,
                                     100000u, 1000000u, 10000000u, 100000000u, 1000000000u};
-static const uint64_t P10_64[20] = {1ull,
-                                    10ull,
-                                    100ull,
-                                    1000ull,
-                                    10000ull,
-                                    100000ull,
-                                    1000000ull,
-                                    10000000ull,
-                                    100000000ull,
-                                    1000000000ull,
-                                    10000000000ull,
-                                    100000000000ull,
-                                    1000000000000ull,
-                                    10000000000000ull,
-                                    100000000000000ull,
-                                    1000000000000000ull,
-                                    10000000000000000ull,
-                                    100000000000000000ull,
-                                    1000000000000000000ull,
-                                    10000000000000000000ull};
 
 static diyfp mul(diyfp x, diyfp y) {
     unsigned __int128 p = (unsigned __int128)x.f * y.f;
@@ -100,13 +83,21 @@ static void write_u32(char *buf, uint32_t v, int n) {
     }
 }
 
-static void grisu_round(char *buf, int len, uint64_t delta, uint64_t rest, uint64_t ten_kappa,
-                        uint64_t wp_w) {
-    while (rest < wp_w && delta - rest >= ten_kappa &&
-           (rest + ten_kappa < wp_w || wp_w - rest > rest + ten_kappa - wp_w)) {
+/* Grisu3's last step (double-conversion's RoundWeed): moves the last digit towards w while
+   that stays inside the interval, and says whether the digits are then provably the
+   shortest, closest ones (1) or whether the error of the 64-bit arithmetic leaves it open (0). */
+static int round_weed(char *buf, int len, uint64_t dist_high_w, uint64_t unsafe, uint64_t rest,
+                      uint64_t ten_kappa, uint64_t unit) {
+    uint64_t small = dist_high_w - unit, big = dist_high_w + unit;
+    while (rest < small && unsafe - rest >= ten_kappa &&
+           (rest + ten_kappa < small || small - rest >= rest + ten_kappa - small)) {
         buf[len - 1]--;
         rest += ten_kappa;
     }
+    if (rest < big && unsafe - rest >= ten_kappa &&
+        (rest + ten_kappa < big || big - rest > rest + ten_kappa - big))
+        return 0;
+    return 2 * unit <= rest && rest <= unsafe - 4 * unit;
 }
 
 static uint32_t next_digit(uint32_t *p1, int kappa) {
@@ -126,79 +117,100 @@ static uint32_t next_digit(uint32_t *p1, int kappa) {
     return d;
 }
 
-/* Digits of a value whose scaled upper boundary is mp (and scaled value w); *K += exponent. */
-static int digit_gen(diyfp w, diyfp mp, uint64_t delta, char *buf, int *K) {
-    const int shift = -mp.e;
+/* m fractional digits at once (m = 8: 10^m = 100000000) where none of them can end the digits:
+   with D = floor(p2 10^m / one) and R = p2 10^m mod one, the remainder after j of them times
+   10^(m-j) is (D mod 10^(m-j)) one + R >= R, so R >= unsafe 10^m means no remainder falls
+   below its unsafe 10^j (the digit loop would not stop). Returns D, or -1 (not safe). */
+static long block(uint64_t *p2, uint64_t *unsafe, uint64_t *unit, uint64_t pow10m, int shift) {
+    unsigned __int128 um = (unsigned __int128)*unsafe * pow10m;
+    unsigned __int128 q = (unsigned __int128)*p2 * pow10m;
+    uint64_t rem = (uint64_t)q & ((1ull << shift) - 1);
+    if ((unsigned __int128)rem < um) return -1;
+    *p2 = rem;
+    *unsafe = (uint64_t)um; /* <= rem < one */
+    *unit *= pow10m;
+    return (long)(q >> shift);
+}
+
+/* Grisu3's digits (double-conversion's DigitGen, shortest mode) of the scaled value w between
+   the scaled boundaries low and high (one exponent): 1 if they are provably the shortest,
+   closest digits; *K += the exponent of the last digit. */
+static int digit_gen(diyfp low, diyfp w, diyfp high, char *buf, int *len_out, int *K) {
+    uint64_t unit = 1;
+    const uint64_t too_high = high.f + unit, unsafe0 = too_high - (low.f - unit);
+    uint64_t unsafe = unsafe0;
+    const int shift = -w.e;
     const uint64_t one = 1ull << shift, mask = one - 1;
-    const uint64_t wp_w = mp.f - w.f;
-    uint32_t p1 = (uint32_t)(mp.f >> shift);
-    uint64_t p2 = mp.f & mask;
+    uint32_t p1 = (uint32_t)(too_high >> shift);
+    uint64_t p2 = too_high & mask;
     int kappa = count_digits32(p1), len = 0;
-    if (delta < one && p2 > delta) {
-        /* no stop within the integer part (rest >= p2 > delta): all its digits at once */
+    if (p2 >= unsafe) { /* no stop within the integer part (rest >= p2): its digits at once */
         len = kappa;
         write_u32(buf, p1, len);
         kappa = 0;
     }
     while (kappa > 0) {
-        uint32_t d = next_digit(&p1, kappa);
-        if (d || len) buf[len++] = (char)('0' + d);
+        buf[len++] = (char)('0' + next_digit(&p1, kappa));
         kappa--;
         uint64_t rest = ((uint64_t)p1 << shift) + p2;
-        if (rest <= delta) {
+        if (rest < unsafe) {
+            *len_out = len;
             *K += kappa;
-            grisu_round(buf, len, delta, rest, (uint64_t)P10_32[kappa] << shift, wp_w);
-            return len;
+            return round_weed(buf, len, too_high - w.f, unsafe, rest, (uint64_t)P10_32[kappa] << shift,
+                              unit);
         }
     }
-    /* Eight fractional digits at once where none of them can end the digits: with
-       D = floor(p2 10^8 / one), R = p2 10^8 mod one, the remainder after j of them times
-       10^(8-j) is (D mod 10^(8-j)) one + R, so if delta 10^8 < one and R >= delta 10^8
-       no remainder is below its delta 10^j (the loop below would not stop). */
-    while (len + 8 <= 24) {
-        unsigned __int128 dm = (unsigned __int128)delta * 100000000u;
-        if (dm >= one) break;
-        unsigned __int128 q = (unsigned __int128)p2 * 100000000u;
-        uint64_t rem = (uint64_t)q & mask;
-        if (rem < (uint64_t)dm) break;
-        write_u32_fixed8(buf + len, (uint32_t)(q >> shift));
+    long d;
+    while (len + 8 <= 24 && (d = block(&p2, &unsafe, &unit, 100000000u, shift)) >= 0) {
+        write_u32_fixed8(buf + len, (uint32_t)d);
         len += 8;
         kappa -= 8;
-        p2 = rem;
-        delta = (uint64_t)dm;
     }
-    if (len + 4 <= 24 && (unsigned __int128)delta * 10000u < one) { /* the same, four digits */
-        uint64_t dm = delta * 10000u; /* < one */
-        unsigned __int128 q = (unsigned __int128)p2 * 10000u;
-        uint64_t rem = (uint64_t)q & mask;
-        if (rem >= dm) {
-            uint32_t v = (uint32_t)(q >> shift);
-            memcpy(buf + len, DIGITS2 + 2 * (v / 100), 2);
-            memcpy(buf + len + 2, DIGITS2 + 2 * (v % 100), 2);
-            len += 4;
-            kappa -= 4;
-            p2 = rem;
-            delta = dm;
-        }
+    if (len + 4 <= 24 && (d = block(&p2, &unsafe, &unit, 10000u, shift)) >= 0) {
+        memcpy(buf + len, DIGITS2 + 2 * (d / 100), 2);
+        memcpy(buf + len + 2, DIGITS2 + 2 * (d % 100), 2);
+        len += 4;
+        kappa -= 4;
     }
     for (;;) {
         p2 *= 10;
-        delta *= 10;
-        char d = (char)(p2 >> shift);
-        if (d || len) buf[len++] = (char)('0' + d);
+        unit *= 10;
+        unsafe *= 10;
+        buf[len++] = (char)('0' + (p2 >> shift));
         p2 &= mask;
         kappa--;
-        if (p2 < delta) {
+        if (p2 < unsafe) {
+            *len_out = len;
             *K += kappa;
-            grisu_round(buf, len, delta, p2, one, -kappa < 20 ? wp_w * P10_64[-kappa] : 0);
-            return len;
+            return round_weed(buf, len, (too_high - w.f) * unit, unsafe, p2, one, unit);
         }
     }
 }
 
-/* Digits and decimal exponent of a finite, nonzero |value| with the given bits. */
-static int grisu2(uint64_t bits, char *buf, int *K) {
-    int be = (int)((bits >> 52) & 0x7FF);
+/* The shortest digits that read back as v > 0 (the closest of them): the C library's
+   correctly rounded p digits for the first p that reads back (the closest p-digit decimal
+   reads back if any does). A normal v starts at p = 15: a decimal of at most 15 digits
+   within half an ulp (< 1.2e-16 v) of it is its correctly rounded 15 digits, zeros dropped;
+   a subnormal, with fewer bits, starts at p = 1. For the values Grisu3 leaves open. */
+static int digits_by_printf(double v, char *buf, int *K) {
+    char s[48];
+    int len = 0, p;
+    for (p = v < 2.2250738585072014e-308 ? 1 : 15; p <= 17; p++) {
+        snprintf(s, sizeof s, "%.*e", p - 1, v);
+        if (p == 17 || strtod(s, NULL) == v) break;
+    }
+    const char *q = s;
+    for (; *q && *q != 'e' && *q != 'E'; q++) /* any decimal point the locale writes */
+        if (*q >= '0' && *q <= '9') buf[len++] = *q;
+    int x = atoi(q + 1);
+    while (len > 1 && buf[len - 1] == '0') len--;
+    *K = x - len + 1;
+    return len;
+}
+
+/* Digits and decimal exponent (value = digits 10^K) of a finite, nonzero |value|. */
+static int shortest_digits(uint64_t bits, char *buf, int *K) {
+    int be = (int)((bits >> 52) & 0x7FF), len = 0;
     uint64_t sig = bits & 0xFFFFFFFFFFFFFull;
     diyfp v;
     v.f = be ? sig | (1ull << 52) : sig;
@@ -222,9 +234,10 @@ static int grisu2(uint64_t bits, char *buf, int *K) {
     *K = -(-348 + (int)(index << 3));
     diyfp c = {CP_F[index], CP_E[index]};
     diyfp w = mul(normalize(v), c), wp = mul(pl, c), wm = mul(mi, c);
-    wm.f++;
-    wp.f--;
-    return digit_gen(w, wp, wp.f - wm.f, buf, K);
+    if (digit_gen(wm, w, wp, buf, &len, K)) return len;
+    double d;
+    memcpy(&d, &bits, 8);
+    return digits_by_printf(d, buf, K);
 }
 
 static char *write_exponent(char *p, int x) {
@@ -249,7 +262,7 @@ static char *write_double(char *p, uint64_t bits) {
         memcpy(p, "0.0", 3);
         return p + 3;
     }
-    len = grisu2(bits & ~(1ull << 63), buf, &K);
+    len = shortest_digits(bits & ~(1ull << 63), buf, &K);
     x = len + K - 1; /* decimal exponent of the first digit */
     if (x < -4 || x >= 16) {
         *p++ = buf[0];
