@@ -26,6 +26,7 @@ __all__ = [
     "RunStopped",
     "FMUError",
     "FMUInputError",
+    "AlgebraicLoopError",
     "BenchmarkError",
     "CodegenError",
     "CompilerWarning",
@@ -116,6 +117,10 @@ class FMUError(DmedaError, RuntimeError):
 
 class FMUInputError(FMUError, ValueError):
     """An FMU file is missing, corrupt, unsafe or lacks the expected variables."""
+
+
+class AlgebraicLoopError(FMUError):
+    """An algebraic loop of a co-simulation had no solution: singular, non-finite, not converged."""
 
 
 class BenchmarkError(DmedaError, RuntimeError):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 import numpy as np
@@ -640,3 +641,49 @@ def test_cosim_record_selects_outputs_and_is_refused_where_it_does_not_apply(cli
     assert not (tmp_path / "n.csv").exists()
     proc = cli("fmu", "cosim", str(tmp_path / "stair.fmu"), "--record", "plant.*")
     assert proc.returncode == 2 and "--record applies to --system" in proc.stderr
+
+
+def _loop_toml(tmp_path, ka: float, kb: float) -> Path:
+    """Two gain FMUs of tests/test_fmu_algebraic.py in a ring: an algebraic loop."""
+    from test_fmu_algebraic import gain_fmu
+
+    (tmp_path / "gain.fmu").write_bytes(gain_fmu().read_bytes())
+    lines = ["[fmus]", 'a = "gain.fmu"', 'b = "gain.fmu"']
+    lines += [
+        "[[connections]]",
+        'from = "a.y"',
+        'to = "b.u"',
+        "[[connections]]",
+        'from = "b.y"',
+        'to = "a.u"',
+    ]
+    lines += ["[parameters]", f'"a.k" = {ka}', '"a.c" = 1.0', f'"b.k" = {kb}', '"b.c" = 3.0']
+    lines += ["[simulation]", "step = 0.1", "duration = 0.5"]
+    toml = tmp_path / "loop.toml"
+    toml.write_text("\n".join(lines) + "\n")
+    return toml
+
+
+def test_cosim_system_algebraic_loops_solved_refused_and_failing(cli, tmp_path):
+    """Solved: b.y = a.u = (3 - 2 (1 + t) + t) / 2 in the CSV (1e-10); refused: exit 2 with the
+    cycle; singular (k_a k_b = 1): exit 1 naming the loop, no CSV; loop options in plant mode: 2."""
+    toml, csv = _loop_toml(tmp_path, 0.5, -2.0), tmp_path / "loop.csv"
+    proc = cli(
+        "fmu", "cosim", "--system", str(toml), "--csv", str(csv), "--json", "--loop-tolerance", "1e-12"
+    )
+    assert proc.returncode == 0, proc.stderr
+    loops = json.loads(proc.stdout)["meta"]["algebraic_loops"]
+    assert loops[0]["tearing"] == ["a.u"] and loops[0]["max_iterations"] == 1
+    table = np.genfromtxt(csv, delimiter=",", names=True)
+    t = table["time"]
+    np.testing.assert_allclose(table["by"], (3.0 - 2.0 * (1.0 + t) + t) / 2.0, rtol=0, atol=1e-10)
+    proc = cli("fmu", "cosim", "--system", str(toml), "--algebraic-loops", "refuse")
+    assert proc.returncode == 2 and "algebraic loop: a.y -> b.u -> b.y -> a.u -> a.y" in proc.stderr
+    bad, out = _loop_toml(tmp_path, 2.0, 0.5), tmp_path / "bad.csv"
+    proc = cli("fmu", "cosim", "--system", str(bad), "--csv", str(out), "--loop-iterations", "5")
+    assert proc.returncode == 1 and not out.exists()
+    assert (
+        "algebraic loop a.y -> b.u -> b.y -> a.u -> a.y (blocks a, b; tearing a.u): singular" in proc.stderr
+    )
+    proc = cli("fmu", "cosim", str(tmp_path / "gain.fmu"), "--threads", "2")
+    assert proc.returncode == 2 and "--threads applies to --system" in proc.stderr

@@ -92,7 +92,8 @@ def test_algebraic_loop_is_rejected_with_the_cycle():
         ("a.Float64_continuous_output", "b.Float64_continuous_input"),
         ("b.Float64_continuous_output", "a.Float64_continuous_input"),
     ]
-    with System([a, b], conns) as s, pytest.raises(FMUInputError) as err:
+    refuse = SystemOptions(algebraic_loops="refuse")
+    with System([a, b], conns, options=refuse) as s, pytest.raises(FMUInputError) as err:
         s.run(1.0, 0.1)
     msg = str(err.value)
     assert msg.startswith("algebraic loop: ")

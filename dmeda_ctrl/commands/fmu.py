@@ -23,7 +23,7 @@ import argparse
 import sys
 from typing import Any
 
-from ..cli import ArgumentParser, _common_options, emit, nonnegative_float, positive_float
+from ..cli import ArgumentParser, _common_options, emit, nonnegative_float, positive_float, positive_int
 from ..errors import FMUInputError
 from . import config_from_args
 from .model_options import (
@@ -208,6 +208,32 @@ def _cosim_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
         metavar="PATTERN",
         help="--system: FMU outputs to record, as instance.output patterns (default: the connected "
         "outputs and the Float64/Real ones)",
+    )
+    p.add_argument(
+        "--algebraic-loops",
+        choices=("solve", "refuse"),
+        default=None,
+        help="--system: solve a loop of direct-feedthrough signals by Newton iteration at each "
+        "communication point (default), or refuse it before the run",
+    )
+    p.add_argument(
+        "--loop-tolerance",
+        type=positive_float,
+        default=None,
+        help="--system: Newton tolerance of algebraic loops, |r| <= tol * max(1, |x|) (default 1e-10)",
+    )
+    p.add_argument(
+        "--loop-iterations",
+        type=positive_int,
+        default=None,
+        help="--system: Newton iterations allowed per loop and communication point (default 50)",
+    )
+    p.add_argument(
+        "--threads",
+        type=positive_int,
+        default=None,
+        help="--system: threads stepping the FMUs of a communication step concurrently (default 1; "
+        "the same numbers; at most DMEDA_MAX_WORKERS)",
     )
     p.add_argument(
         "--csv", metavar="FILE", help="write the recorded outputs as CSV (.npz: NumPy arrays, by the suffix)"
@@ -458,6 +484,8 @@ def _system(args: argparse.Namespace, config: Any) -> int:
         overrides["coupling"] = args.coupling
     if args.record:
         overrides["record"] = tuple(args.record)
+    overrides.update({"algebraic_loops": args.algebraic_loops, "threads": args.threads})
+    overrides.update({"loop_tolerance": args.loop_tolerance, "loop_iterations": args.loop_iterations})
     system, defaults = load_system(args.system, config, **overrides)
     with system:
         duration = args.duration if args.duration is not None else defaults.get("duration", 10.0)
@@ -533,6 +561,12 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
         raise FMUInputError("give a plant FMU or --system FILE")
     if args.record:
         raise FMUInputError("--record applies to --system (the plant mode records the robot's states)")
+    for flag in ("algebraic_loops", "loop_tolerance", "loop_iterations", "threads"):
+        if getattr(args, flag) is not None:
+            raise FMUInputError(
+                f"--{flag.replace('_', '-')} applies to --system (the plant mode couples one plant "
+                "FMU with the native controller)"
+            )
     mapping = _pairs(args.map, "--map")
     duration = 10.0 if args.duration is None else args.duration
     step = 1e-3 if args.step is None else args.step

@@ -1,7 +1,8 @@
 """The prepared plan of a system run: value copies, feedthrough order, exchange calls.
 
 A run is prepared once — every block's buffers, the connection copies (array slices, merged
-where they continue each other), the evaluation order of the direct-feedthrough blocks and
+where they continue each other), the evaluation order of the direct-feedthrough blocks, the
+Newton solvers of algebraic loops (:mod:`.algebraic`, each loop one unit of that order) and
 the record arrays — so that a communication step of :mod:`.runner` (and every stage of the
 ``"stage"`` coupling, :mod:`.stage`) is a fixed list of argument-free foreign calls and
 array copies.  The plan reads a system's ``blocks``, ``connections`` and ``options``
@@ -16,6 +17,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .algebraic import AlgebraicLoop, LoopSolver, find_loops, unit_order
 from .blocks import Block, _noop2
 from .native import SignalBlock
 
@@ -132,28 +134,68 @@ class RunPlan:
         for b in self.blocks:
             b.prepare(self.t0, t_end, self.h, self.grid, self.options)
         self.copies = self._copies()
-        ft, self.passes = feedthrough_order(self.blocks, self.system.connections)
+        conns = self.system.connections
+        solve = self.options.get("algebraic_loops", "refuse") == "solve"
+        #: the algebraic loops solved at each communication point (empty: none, or refused)
+        self.loops: list[AlgebraicLoop] = find_loops(self.blocks, conns) if solve else []
+        self.solvers: list[LoopSolver] = [self._solver(lp) for lp in self.loops]
+        if self.loops:
+            self.units, self.passes = unit_order(self.blocks, conns, self.loops)
+            by_name = self.system.blocks
+            ft = [by_name[n] for u in self.units for n in _unit_names(u)]
+        else:
+            ft, self.passes = feedthrough_order(self.blocks, conns)
+            self.units = list(ft)
         self.ft_blocks = ft
         self.other = [b for b in self.blocks if b not in ft]
+
+    def _solver(self, loop: AlgebraicLoop) -> LoopSolver:
+        """The Newton solver of *loop*: its blocks in order without the torn connections."""
+        torn = set(loop.torn)
+        by_name = self.system.blocks
+        rest = [c for c in self.system.connections if c not in torn]
+        order, passes = feedthrough_order([by_name[n] for n in loop.blocks], rest)
+        position = {b.name: i for i, b in enumerate(order)}
+        steps, final = [], False
+        for b in order:
+            into = [c for c in rest if c.target.split(".", 1)[0] == b.name]
+            final = final or any(
+                position.get(c.source.split(".", 1)[0], -1) >= position[b.name] for c in into
+            )
+            steps.append((_merge([self._connection_copy(c) for c in into]), b.send(), b.refresh()))
+        specs = []
+        for c in loop.torn:
+            (si, sv), (ti, tv) = c.source.split(".", 1), c.target.split(".", 1)
+            specs.append((*by_name[ti].input_array(tv), *by_name[si].output_array(sv)))
+        return LoopSolver(
+            loop,
+            steps * passes,
+            specs,
+            float(self.options.get("loop_tolerance", 1e-10)),
+            int(self.options.get("loop_iterations", 50)),
+            final_pass=final,
+        )
 
     def _copies(self) -> dict[str, list[Callable[[int], None]]]:
         """Per target block: functions ``f(k)`` copying source outputs into its inputs."""
         out: dict[str, list[Callable[[int], None]]] = {b.name: [] for b in self.blocks}
         for c in self.system.connections:
-            si, sv = c.source.split(".", 1)
-            ti, tv = c.target.split(".", 1)
-            src, dst = self.system.blocks[si], self.system.blocks[ti]
-            d_arr, d_sl = dst.input_array(tv)
-            if isinstance(src, SignalBlock) and self.options.get("coupling") != "stage":
-                table, col = src.table, src.output_names.index(sv)
-                out[ti].append(_table_copy(d_arr, d_sl, table, col))
-            else:
-                s_arr, s_sl = src.output_array(sv)
-                out[ti].append(_copy(d_arr, d_sl, s_arr, s_sl))
+            out[c.target.split(".", 1)[0]].append(self._connection_copy(c))
         return {k: _merge(v) for k, v in out.items()}
 
+    def _connection_copy(self, c: Any) -> Callable[[int], None]:
+        """``copy(k)`` of connection *c* (a signal's table row, or the source's output array)."""
+        si, sv = c.source.split(".", 1)
+        ti, tv = c.target.split(".", 1)
+        src, dst = self.system.blocks[si], self.system.blocks[ti]
+        d_arr, d_sl = dst.input_array(tv)
+        if isinstance(src, SignalBlock) and self.options.get("coupling") != "stage":
+            return _table_copy(d_arr, d_sl, src.table, src.output_names.index(sv))
+        s_arr, s_sl = src.output_array(sv)
+        return _copy(d_arr, d_sl, s_arr, s_sl)
+
     def exchange_calls(self) -> list[Callable[[int, float], None]]:
-        """Feedthrough blocks in order (copy, send, refresh), then the others (copy, send).
+        """Feedthrough blocks in order (copy, send, refresh; a loop: its Newton solve), then the others.
 
         Returns
         -------
@@ -161,9 +203,13 @@ class RunPlan:
             ``call(k, t)`` per block, to run in this order at each communication point.
         """
         calls: list[Callable[[int, float], None]] = []
+        solvers = {id(s.loop): s for s in self.solvers}
         for _ in range(self.passes):
-            for b in self.ft_blocks:
-                calls.append(_fused(self.copies[b.name], b.send(), b.refresh()))
+            for u in self.units:
+                if isinstance(u, AlgebraicLoop):
+                    calls.append(solvers[id(u)])
+                else:
+                    calls.append(_fused(self.copies[u.name], u.send(), u.refresh()))
         for b in self.other:
             if self.copies[b.name]:
                 calls.append(_fused(self.copies[b.name], b.send(), None))
@@ -185,6 +231,10 @@ class RunPlan:
                 if view.size:
                     recs.append((key, view, np.empty((self.n + 1, view.size), dtype=view.dtype)))
         return recs
+
+
+def _unit_names(unit: Block | AlgebraicLoop) -> tuple[str, ...]:
+    return unit.blocks if isinstance(unit, AlgebraicLoop) else (unit.name,)
 
 
 def _copy(d_arr: np.ndarray, d_sl: slice, s_arr: np.ndarray, s_sl: slice) -> Callable[[int], None]:

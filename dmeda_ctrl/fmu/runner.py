@@ -351,6 +351,16 @@ def build_result(
         "blocks": {b.name: b.summary() for b in plan.blocks},
         "connections": [str(c) for c in plan.system.connections],
     }
+    if plan.loops:
+        meta["algebraic_loops"] = [
+            {
+                "cycle": list(s.loop.cycle),
+                "blocks": list(s.loop.blocks),
+                "tearing": list(s.loop.tearing),
+                **s.stats,
+            }
+            for s in plan.solvers
+        ]
     return SystemResult(plan.grid[:n].copy(), outputs, states, stopped, meta)
 
 

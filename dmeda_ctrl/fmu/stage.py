@@ -54,6 +54,9 @@ class StagePart:
             for b in plan.blocks
             if b.name not in ft and plan.copies[b.name]
         ]
+        if plan.loops:  # the plan's exchange: units in order (a loop: its Newton solve), then sends
+            self._ft = [(call, _noop) for call in plan.exchange_calls()]
+            self._plain_send = []
         self._native_late = [b.refresh() for b in self.natives if b.name not in ft]
         nexts = [
             b.init_info.next_time
@@ -202,6 +205,10 @@ class StagePart:
         """
         parts = [b.adapter.get_nominals() for b in self.fmus] + [np.ones(b.x.size) for b in self.natives]
         return _stack(parts)
+
+
+def _noop(k: int, t: float) -> None:
+    return None
 
 
 def _stack(parts: list[np.ndarray]) -> np.ndarray:

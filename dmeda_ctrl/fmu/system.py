@@ -15,8 +15,9 @@ Everything is checked before the first step, each problem a one-line
 :class:`~dmeda_ctrl.errors.FMUInputError` naming the connection: unknown names (with "did
 you mean"), output → input only (a parameter cannot be driven after initialisation), one
 source per input, matching types and array shapes, parameters/start values settable and
-within their declared range, and algebraic loops (a cycle of direct-feedthrough
-dependencies), rejected with the cycle named.
+within their declared range. An algebraic loop (a cycle of direct-feedthrough dependencies)
+is solved at each communication point by Newton iteration on its tearing variables
+(:mod:`.algebraic`; ``algebraic_loops="refuse"`` rejects it with the cycle named instead).
 
 Master algorithm (``coupling="zoh"``): inputs are held over each communication step [t_k,
 t_k + h]. At t_k the blocks with direct feedthrough are evaluated in dependency order (so
@@ -25,7 +26,9 @@ t_k), every input is sent, the outputs are recorded, and each block advances: CS
 ``doStep``; ME FMUs by the master's ME solver with events (:mod:`.events`: RK4 sub-steps or
 CVODE); native blocks by one RK4 step with held inputs. ``order="jacobi"`` advances all
 blocks from the values of t_k; ``order="gauss-seidel"`` advances them one after the other
-in the given order, each from the latest outputs of those before it.
+in the given order, each from the latest outputs of those before it. With ``threads > 1``
+the advances of one step run on several threads where the order allows it (:mod:`.parallel`),
+with the same numbers.
 ``coupling="stage"`` (ME FMUs, native blocks and signals only) integrates the whole system
 monolithically with RK4, exchanging values at every RK4 stage: the coupled ODE without
 zero-order hold.
@@ -54,6 +57,7 @@ from dmeda_ctrl.errors import FMUInputError
 from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import require_choice, require_positive
 
+from .algebraic import find_algebraic_loop, find_loops
 from .blocks import Block, FMUBlock
 from .events import SOLVERS
 from .native import NativeBlock, SignalBlock
@@ -67,12 +71,15 @@ __all__ = [
     "SystemResult",
     "ORDERS",
     "COUPLINGS",
+    "ALGEBRAIC_LOOPS",
     "find_algebraic_loop",
     "last_step_length",
 ]
 
 ORDERS = ("jacobi", "gauss-seidel")
 COUPLINGS = ("zoh", "stage")
+#: What the master does with an algebraic loop: solve it by Newton iteration, or refuse it.
+ALGEBRAIC_LOOPS = ("solve", "refuse")
 
 
 @dataclass(frozen=True)
@@ -121,6 +128,19 @@ class SystemOptions:
         Empty (default): the connected outputs and the outputs of type Float64/Float32
         (FMI 2 Real) — Int/Boolean/String/Enumeration outputs nobody reads cost foreign
         calls at every step. Native and signal block outputs are always recorded.
+    algebraic_loops : {"solve", "refuse"}
+        A cycle of direct-feedthrough dependencies is solved at each communication point
+        (and at initialisation) by Newton iteration on its tearing variables
+        (:mod:`~dmeda_ctrl.fmu.algebraic`), or refused before the run as before.
+    loop_tolerance : float
+        Newton converges when every residual ``|r_i| <= loop_tolerance · max(1, |x_i|)``.
+    loop_iterations : int
+        Newton iterations allowed per loop and communication point.
+    threads : int
+        Threads stepping the blocks of one communication step concurrently
+        (:mod:`~dmeda_ctrl.fmu.parallel`); at most the number of blocks are started, at
+        most the ``workers`` limit (``DMEDA_MAX_WORKERS``). Results are bitwise those of
+        one thread.
 
     Examples
     --------
@@ -140,6 +160,10 @@ class SystemOptions:
     timeout: float | None = None
     sequence: tuple[str, ...] = ()
     record: tuple[str, ...] = ()
+    algebraic_loops: str = "solve"
+    loop_tolerance: float = 1e-10
+    loop_iterations: int = 50
+    threads: int = 1
 
     def __post_init__(self) -> None:
         if isinstance(self.record, str) or not all(isinstance(p, str) and p for p in self.record):
@@ -153,6 +177,13 @@ class SystemOptions:
                 require_positive(name, getattr(self, name), error=FMUInputError)
         require_positive("tolerance", self.tolerance, error=FMUInputError)
         require_positive("event_tolerance", self.event_tolerance, error=FMUInputError)
+        require_choice("algebraic_loops", self.algebraic_loops, ALGEBRAIC_LOOPS, error=FMUInputError)
+        require_positive("loop_tolerance", self.loop_tolerance, error=FMUInputError)
+        for name in ("loop_iterations", "threads"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise FMUInputError(f"{name} must be an integer >= 1, got {value!r}")
+        check_limit("workers", self.threads, f"threads = {self.threads}")
 
 
 def _split(name: str, what: str) -> tuple[str, str]:
@@ -165,53 +196,6 @@ def _split(name: str, what: str) -> tuple[str, str]:
 def _hint(name: str, choices: Iterable[str]) -> str:
     close = difflib.get_close_matches(name, list(choices), n=1)
     return f" (did you mean {close[0]!r}?)" if close else ""
-
-
-def find_algebraic_loop(blocks: Sequence[Block], connections: Sequence[Connection]) -> list[str] | None:
-    """A cycle of direct-feedthrough dependencies through the connections, or None.
-
-    Parameters
-    ----------
-    blocks : sequence of Block
-        The system's blocks.
-    connections : sequence of Connection
-        The connections.
-
-    Returns
-    -------
-    list of str or None
-        ``["a.y", "b.u", "b.y", "a.u", "a.y"]`` for a loop.
-    """
-    graph: dict[str, list[str]] = {}
-    for c in connections:
-        graph.setdefault(c.source, []).append(c.target)
-    for b in blocks:
-        for o in b.outputs:
-            for i in b.depends(o):
-                graph.setdefault(f"{b.name}.{i}", []).append(f"{b.name}.{o}")
-    state: dict[str, int] = {}
-    for start in list(graph):
-        if state.get(start):
-            continue
-        stack: list[tuple[str, int]] = [(start, 0)]
-        path: list[str] = []
-        while stack:
-            node, idx = stack.pop()
-            if idx == 0:
-                state[node] = 1
-                path.append(node)
-            succ = graph.get(node, [])
-            if idx < len(succ):
-                stack.append((node, idx + 1))
-                nxt = succ[idx]
-                if state.get(nxt) == 1:
-                    return path[path.index(nxt) :] + [nxt]
-                if not state.get(nxt):
-                    stack.append((nxt, 0))
-            else:
-                state[node] = 2
-                path.pop()
-    return None
 
 
 class System:
@@ -322,7 +306,9 @@ class System:
             _settable(block, "start", var)
             block.set_start(var, value)  # type: ignore[attr-defined]
         loop = find_algebraic_loop(list(self.blocks.values()), self.connections)
-        if loop is not None:
+        if loop is not None and self.options.algebraic_loops == "solve":
+            self._check_loops()
+        elif loop is not None:
             through = sorted({n.split(".")[0] for n in loop})
             raise FMUInputError(
                 f"algebraic loop: {' -> '.join(loop)} (direct feedthrough in {', '.join(through)}); "
@@ -341,6 +327,19 @@ class System:
                     f"coupling 'stage' needs Model Exchange FMUs; {', '.join(bad)} is Co-Simulation"
                 )
         self._checked = True
+
+    def _check_loops(self) -> None:
+        """Every tearing variable of a loop to solve must be a Float64/Float32 (Real) input."""
+        for lp in find_loops(list(self.blocks.values()), self.connections):
+            for name in lp.tearing:
+                inst, var = _split(name, "")
+                kind = self.blocks[inst].variables[var].type
+                if kind not in ("Float64", "Float32"):
+                    raise FMUInputError(
+                        f"{lp.describe()}: the tearing variable {name} is {kind}; Newton iteration "
+                        "solves loops through Real (Float64/Float32) signals only; break the loop "
+                        "with a block whose outputs do not depend directly on its inputs"
+                    )
 
     def _select_outputs(self) -> None:
         """Tell each FMU which outputs to read: connected ones and those *record* selects."""
