@@ -22,6 +22,7 @@ from .blocks import Block, FMUBlock
 from .cloop import CompiledLoop, compiled_loop
 from .events import MEIntegrator
 from .native import NativeBlock, SignalBlock
+from .parallel import ParallelStepper, sources_of
 from .plan import RunPlan, SystemParts, pull_send
 from .results import SystemResult, check_finite, wall_check
 from .stage import StagePart
@@ -107,6 +108,11 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
     plan.loop_kind = "compiled" if loop is not None else f"python ({why})"
     if loop is not None:
         return _loop_compiled(plan, loop, recs, wall, (exchange, rec_pairs, pre, advance))
+    stepper = None
+    if plan.system.options.threads > 1:
+        names = [b.name for b in seq]
+        stepper = ParallelStepper(names, pre, advance, sources_of(plan.system.connections), gs, plan.threads)
+        plan.threads = stepper.threads
     started = time.perf_counter()
     last, k, i = -1, 0, 0
     try:
@@ -119,7 +125,9 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
             for view, arr in rec_pairs:
                 arr[k] = view
             last = k
-            if gs:
+            if stepper is not None:
+                stepper.step(k, t, hk)
+            elif gs:
                 for i, (p, a) in enumerate(zip(pre, advance)):  # noqa: B007 - i read on FMUStop
                     p(k, t)
                     a(k, t, hk)
@@ -136,11 +144,26 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
             arr[n] = view
     except FMUStop as stop:
         if last == k and k < n:
-            last = _finish_step(plan, exchange, rec_pairs, pre, advance, k, i, stop)
+            rest = stepper.finish if stepper is not None else _rest(pre, advance, i)
+            last = _finish_step(plan, exchange, rec_pairs, rest, k, stop)
         check_finite(plan.grid, floats, last)
         return last, _stop(stop), time.perf_counter() - started
+    finally:
+        if stepper is not None:
+            stepper.close()
     check_finite(plan.grid, floats, n)
     return n, None, time.perf_counter() - started
+
+
+def _rest(pre: list[Any], advance: list[Any], i: int) -> Callable[[int, float, float], None]:
+    """Advance the blocks after the *i*-th (the one that stopped) of the sequence."""
+
+    def rest(k: int, t: float, h: float) -> None:
+        for p, a in list(zip(pre, advance))[i + 1 :]:
+            p(k, t)
+            a(k, t, h)
+
+    return rest
 
 
 def _loop_compiled(
@@ -162,7 +185,7 @@ def _loop_compiled(
             check_finite(plan.grid, floats, 0)
     except FMUStop as stop:
         k = int(loop.fail_k.value)
-        last = _finish_step(plan, exchange, rec_pairs, pre, advance, k, loop.fail_block, stop)
+        last = _finish_step(plan, exchange, rec_pairs, _rest(pre, advance, loop.fail_block), k, stop)
         check_finite(plan.grid, floats, last)
         return last, _stop(stop), time.perf_counter() - started
     return n, None, time.perf_counter() - started
@@ -177,21 +200,17 @@ def _finish_step(
     plan: RunPlan,
     exchange: list[Any],
     rec_pairs: list[Any],
-    pre: list[Any],
-    advance: list[Any],
+    rest: Callable[[int, float, float], None],
     k: int,
-    i: int,
     stop: FMUStop,
 ) -> int:
-    """An FMU stopped exactly at t_{k+1}: advance the other blocks, record t_{k+1} if all agree."""
+    """An FMU stopped exactly at t_{k+1}: advance the other blocks (*rest*), record t_{k+1} if all agree."""
     t, h = plan.t0 + k * plan.h, plan.step_at(k)
     # "exactly": equal to t_{k+1} up to the rounding of t0 + k·h and of the FMU's own clock
     if abs(stop.t - (t + h)) > 1e-9 * max(1.0, abs(t + h)):
         return k
     try:
-        for p, a in list(zip(pre, advance))[i + 1 :]:
-            p(k, t)
-            a(k, t, h)
+        rest(k, t, h)
         for b in plan.blocks:
             if isinstance(b, FMUBlock):
                 b.refresh()(k + 1, t + h)
@@ -345,6 +364,7 @@ def build_result(
         "coupling": opts.coupling,
         "solver": opts.solver,
         "loop": plan.loop_kind,
+        "threads": plan.threads,
         "loop_seconds": loop_seconds,
         "wall_seconds": wall_seconds,
         "steps_per_second": steps / loop_seconds if loop_seconds > 0 and steps else None,

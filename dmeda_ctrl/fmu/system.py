@@ -184,6 +184,11 @@ class SystemOptions:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise FMUInputError(f"{name} must be an integer >= 1, got {value!r}")
         check_limit("workers", self.threads, f"threads = {self.threads}")
+        if self.threads > 1 and self.coupling == "stage":
+            raise FMUInputError(
+                "threads > 1 step the blocks of a communication step concurrently (coupling 'zoh'); "
+                "coupling 'stage' integrates them as one system"
+            )
 
 
 def _split(name: str, what: str) -> tuple[str, str]:

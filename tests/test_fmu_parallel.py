@@ -1,0 +1,106 @@
+"""Parallel stepping (threads > 1): the waves of a Gauss–Seidel sequence, bitwise the numbers
+of one thread under Jacobi and Gauss–Seidel, early stops, and the thread-count checks."""
+
+from __future__ import annotations
+
+import functools
+
+import casadi as ca
+import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
+import numpy as np
+import pytest
+
+from dmeda_ctrl.errors import FMUInputError, LimitError
+from dmeda_ctrl.fmu.blocks import FMUBlock
+from dmeda_ctrl.fmu.parallel import waves
+from dmeda_ctrl.fmu.system import System, SystemOptions
+
+
+@functools.cache
+def oscillator_fmu():
+    """FMI 2 CS Van der Pol oscillator ``ẍ = (1 - x²) ẋ - x + u``, output ``y = x`` (no feedthrough)."""
+    from dmeda_ctrl.fmu import export_model
+
+    x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 1)
+    ode = ca.Function("ode", [x, u, p], [ca.vertcat(x[1], p[0] * (1 - x[0] ** 2) * x[1] - x[0] + u)])
+    y = ca.Function("y", [x, u, p], [x[0]], ["x", "u", "p"], ["y"])
+    return export_model(
+        ode,
+        cache.ROOT / "oscillator_fmi2_cs.fmu",
+        fmi="2.0",
+        interface="cs",
+        states=["x", "v"],
+        inputs=["u"],
+        parameters=["mu"],
+        outputs=y,
+        start={"x": 1.0, "v": 0.0, "mu": 1.0},
+        step=1e-4,
+    ).path
+
+
+def _ring(n: int = 4, **options) -> System:
+    """*n* oscillators, each driven by the next one's position (x_{i+1} -> u_i), different mu."""
+    blocks = [FMUBlock(f"o{i}", oscillator_fmu()) for i in range(n)]
+    conns = [(f"o{(i + 1) % n}.y", f"o{i}.u") for i in range(n)]
+    params = {f"o{i}.mu": 0.5 + 0.25 * i for i in range(n)}
+    start = {f"o{i}.x": 1.0 + 0.1 * i for i in range(n)}
+    return System(blocks, conns, params, start, options=SystemOptions(**options))
+
+
+def test_gauss_seidel_waves_keep_the_sequence_reads():
+    """b reads a (later wave); a reads c, so c may not advance before a pulled: same wave as a."""
+    assert waves(["a", "b", "c"], {"b": {"a"}, "a": {"c"}}, True) == [[0, 2], [1]]
+    # a chain read forwards is fully sequential; Jacobi is one wave
+    assert waves(["a", "b", "c"], {"b": {"a"}, "c": {"b"}}, True) == [[0], [1], [2]]
+    assert waves(["a", "b", "c"], {"b": {"a"}, "c": {"b"}}, False) == [[0, 1, 2]]
+
+
+@functools.cache
+def _runs(order: str, threads: int):
+    with _ring(order=order, threads=threads) as system:
+        return system.run(0.3, 0.01)
+
+
+@pytest.mark.parametrize(("order", "widest"), [("jacobi", 4), ("gauss-seidel", 3)])
+def test_threads_give_bitwise_the_numbers_of_one_thread(order, widest):
+    """Four coupled oscillator FMUs, 0.3 s at 10 ms (100 internal RK4 steps each): every
+    recorded value of threads = 2 and threads = 8 equals threads = 1 exactly. Threads in use:
+    at most the widest wave (Jacobi: all 4; the Gauss–Seidel ring o0 <- o1 <- o2 <- o3 <- o0:
+    o3 reads o0's new value, so the waves are {o0, o1, o2}, {o3})."""
+    one = _runs(order, 1)
+    assert one.meta["threads"] == 1 and _runs(order, 2).meta["threads"] == 2
+    assert _runs(order, 8).meta["threads"] == widest
+    assert _runs(order, 2).meta["loop"].startswith("python (threads")
+    for threads in (2, 8):
+        other = _runs(order, threads)
+        assert other.outputs.keys() == one.outputs.keys()
+        for key, values in one.outputs.items():
+            assert np.array_equal(other.outputs[key], values), (threads, key)
+    # the coupling is real: Jacobi and Gauss-Seidel differ (by O(h) of the coupling)
+    other = _runs("gauss-seidel" if order == "jacobi" else "jacobi", 1)
+    assert 0 < np.max(np.abs(other.outputs["o3.y"] - one.outputs["o3.y"])) < 1e-2
+
+
+def test_an_fmu_stopping_in_a_parallel_step_ends_the_run_as_with_one_thread():
+    """Stair requests termination at t = 9 s in a wave beside the oscillators: same end, same values."""
+    results = []
+    for threads in (1, 3):
+        blocks = [FMUBlock("stair", cache.reference_fmu("Stair", 2))]
+        blocks += [FMUBlock(f"o{i}", oscillator_fmu()) for i in range(2)]
+        conns = [("o1.y", "o0.u"), ("o0.y", "o1.u")]
+        with System(blocks, conns, options=SystemOptions(threads=threads)) as system:
+            results.append(system.run(10.0, 0.5))
+    one, three = results
+    assert one.stopped is not None and one.stopped["kind"] == "terminate"
+    assert three.stopped == one.stopped and np.array_equal(three.time, one.time)
+    for key, values in one.outputs.items():
+        assert np.array_equal(three.outputs[key], values), key
+
+
+def test_thread_counts_are_checked():
+    with pytest.raises(FMUInputError, match="threads must be an integer >= 1, got 0"):
+        SystemOptions(threads=0)
+    with pytest.raises(LimitError, match=r"threads = 65 needs 65 workers.*set DMEDA_MAX_WORKERS to raise it"):
+        SystemOptions(threads=65)
+    with pytest.raises(FMUInputError, match="coupling 'stage' integrates them as one system"):
+        SystemOptions(threads=2, coupling="stage")
