@@ -197,3 +197,19 @@ def test_fmu_peer_rows_name_each_engine():
         "fmpy_vs_dmeda_max_difference": 0.0,
     }
     assert rows[1]["libcosim_us_per_step"] is None and rows[1]["dmeda_to_libcosim"] is None
+
+
+def test_fmu_thread_rows_give_the_speedup_over_one_thread():
+    """Rows of the parallel-stepping table: µs per step by thread count, speed-up = ratio to 1 thread."""
+    from dmeda_ctrl.bench.exp_planning import _thread_rows
+
+    par = {"us_per_step": {"1": 300.0, "2": 200.0}, "threads_used": 2, "speedup_rounds": 1.4}
+    rows = _thread_rows(par)
+    assert rows[0] == {
+        "threads": 1,
+        "threads_used": 1,
+        "us_per_step": 300.0,
+        "speedup": 1.0,
+        "speedup_median_of_rounds": 1.0,
+    }
+    assert rows[1]["speedup"] == pytest.approx(1.5, rel=1e-15) and rows[1]["speedup_median_of_rounds"] == 1.4

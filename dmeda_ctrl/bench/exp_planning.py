@@ -406,10 +406,32 @@ def fmu(ctx: BenchContext) -> ExperimentResult:
         tables.append(
             Table("fmu_peers", "µs per step beside FMPy and libcosim", _peer_rows(peers), timing=True)
         )
+    par = data.get("threads")
+    if par:
+        title = (
+            f"Parallel stepping: {par['fmus']} CS FMUs x {par['substeps']} internal steps, "
+            f"wall-time medians of {par['rounds']} interleaved rounds ({par['cpu_count']} CPUs)"
+        )
+        tables.append(Table("fmu_threads", title, _thread_rows(par), timing=True))
     res = ExperimentResult("fmu", "FMU co-simulation speed", tables, data=data)
     for what, why in (peers.get("skipped") or {}).items():
         res.notes.append(f"{what} left out: {why}")
     return res
+
+
+def _thread_rows(par: dict[str, Any]) -> list[dict[str, Any]]:
+    """One row per thread count: wall µs per step and the speed-up over one thread."""
+    one = par["us_per_step"]["1"]
+    return [
+        {
+            "threads": int(n),
+            "threads_used": 1 if n == "1" else par["threads_used"],
+            "us_per_step": us,
+            "speedup": one / us,
+            "speedup_median_of_rounds": 1.0 if n == "1" else par["speedup_rounds"],
+        }
+        for n, us in par["us_per_step"].items()
+    ]
 
 
 def _peer_rows(peers: dict[str, Any]) -> list[dict[str, Any]]:

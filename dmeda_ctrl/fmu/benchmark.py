@@ -49,6 +49,7 @@ from .native import _fused_step
 from .peers import peer_benchmark
 from .reader import open_fmu
 from .system import System
+from .threadbench import thread_benchmark
 
 __all__ = ["cosim_benchmark", "hand_loop"]
 
@@ -166,6 +167,7 @@ def cosim_benchmark(
     repeats: int = 3,
     config: Any = None,
     peers: bool = True,
+    threads: int = 2,
 ) -> dict[str, Any]:
     """Steps/s of the master (one CS FMU, one ME FMU, plant+controller) beside the hand loop and native.
 
@@ -184,6 +186,9 @@ def cosim_benchmark(
     peers : bool
         Also run :func:`~dmeda_ctrl.fmu.peers.peer_benchmark` (FMU-only systems: dmeda beside
         a hand-written FMPy loop and libcosim) into ``peers``.
+    threads : int
+        Threads of :func:`~dmeda_ctrl.fmu.threadbench.thread_benchmark` (four heavy CS FMUs
+        with 1 and *threads* threads, into ``threads``); 0 leaves it out.
 
     Returns
     -------
@@ -213,6 +218,11 @@ def cosim_benchmark(
         }
         cases, results = _interleaved(runs, int(repeats))
         peer = peer_benchmark(Path(tmp), duration, step, int(repeats)) if peers else None
+        par = (
+            thread_benchmark(Path(tmp), duration, rounds=max(3, int(repeats)), threads=threads)
+            if threads
+            else None
+        )
     cases["native"] = _row(native.t.size - 1, native_s, native.meta["loop_seconds"])
     master, hand = results["system_cs"], results["hand_loop"]
     return {
@@ -231,6 +241,7 @@ def cosim_benchmark(
         ),
         "native_compiled": bool(sim.compiled),
         "peers": peer,
+        "threads": par,
         "note": "CPU time of the stepping loop (master, hand); native = models.simulate rk4 "
         "(compiled, with outputs); best of interleaved repeats on a shared 2-core machine",
     }

@@ -116,8 +116,8 @@ class ParallelStepper:
             self._pool.shutdown(wait=True)
             self._pool = None
 
-    def _run_chunk(self, chunk: list[int], k: int, t: float, h: float) -> list[tuple[int, BaseException]]:
-        failed = []
+    def _run_chunk(self, chunk: list[int], k: int, t: float, h: float) -> list[tuple[int, Exception]]:
+        failed: list[tuple[int, Exception]] = []
         for i in chunk:
             try:
                 self.advance[i](k, t, h)
@@ -125,7 +125,7 @@ class ParallelStepper:
                 failed.append((i, exc))
         return failed
 
-    def _wave(self, w: int, k: int, t: float, h: float) -> list[tuple[int, BaseException]]:
+    def _wave(self, w: int, k: int, t: float, h: float) -> list[tuple[int, Exception]]:
         for i in self.waves[w]:
             self.pre[i](k, t)
         chunks = self._chunks[w]
