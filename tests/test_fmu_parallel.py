@@ -12,6 +12,7 @@ import pytest
 
 from dmeda_ctrl.errors import FMUInputError, LimitError
 from dmeda_ctrl.fmu.blocks import FMUBlock
+from dmeda_ctrl.fmu.native import NativeBlock
 from dmeda_ctrl.fmu.parallel import waves
 from dmeda_ctrl.fmu.system import System, SystemOptions
 
@@ -95,6 +96,24 @@ def test_an_fmu_stopping_in_a_parallel_step_ends_the_run_as_with_one_thread():
     assert three.stopped == one.stopped and np.array_equal(three.time, one.time)
     for key, values in one.outputs.items():
         assert np.array_equal(three.outputs[key], values), key
+
+
+def test_only_co_simulation_fmus_go_to_the_threads():
+    """A native block advances on the calling thread: two CS FMUs and a native integrator
+    use two threads of eight, with bitwise the values of one thread."""
+    x, u, t, p = ca.SX.sym("x"), ca.SX.sym("u"), ca.SX.sym("t"), ca.SX.sym("p", 0)
+    f = ca.Function("integrator", [x, u, t, p], [x, u])
+    runs = []
+    for threads in (1, 8):
+        blocks = [FMUBlock(f"o{i}", oscillator_fmu()) for i in range(2)]
+        blocks.append(NativeBlock("acc", f, ["u"], ["y"], states=["x"], x0=[0.0]))
+        conns = [("o1.y", "o0.u"), ("o0.y", "o1.u"), ("o0.y", "acc.u")]
+        with System(blocks, conns, options=SystemOptions(threads=threads)) as system:
+            runs.append(system.run(0.2, 0.01))
+    assert runs[1].meta["threads"] == 2
+    for key, values in runs[0].outputs.items():
+        assert np.array_equal(runs[1].outputs[key], values), key
+    assert runs[0].outputs["acc.y"][-1] > 0.1  # the native block integrated o0's position
 
 
 def test_thread_counts_are_checked():

@@ -10,11 +10,13 @@ then the advances run concurrently. Each block's own calls are exactly those of 
 sequential loop, in the same order, so the numbers are bitwise the same.
 
 The threads pay where ``doStep`` dominates a step: a Co-Simulation FMU's ``doStep`` is a
-foreign call, during which :mod:`ctypes` releases the interpreter lock. ME FMUs (integrated
-by the master in Python) and native CasADi blocks hold the lock and gain nothing. Blocks
-are dealt to the threads in contiguous chunks of (nearly) equal size; no more threads run
-than blocks of the largest wave. FMU instances are assumed not to share state (as FMI
-expects of separate instances).
+foreign call, during which :mod:`ctypes` releases the interpreter lock. Only Co-Simulation
+FMUs go to the threads: ME FMUs (integrated by the master in Python, CVODE calling back
+into Python) and native CasADi blocks would hold the lock and gain nothing, so they advance
+on the calling thread, before its own share of the wave. The CS FMUs of a wave are dealt to
+the threads in contiguous chunks of (nearly) equal size; no more threads run than CS FMUs
+in the largest wave. FMU instances are assumed not to share state (as FMI expects of
+separate instances).
 """
 
 from __future__ import annotations
@@ -89,7 +91,9 @@ class ParallelStepper:
     gauss_seidel : bool
         The stepping order.
     threads : int
-        Threads asked for (at most the size of the largest wave are used).
+        Threads asked for (at most the CS FMUs of the largest wave are used).
+    threaded : list of bool, optional
+        Per block: may advance on a pool thread (a Co-Simulation FMU); default all.
     """
 
     def __init__(
@@ -100,13 +104,17 @@ class ParallelStepper:
         sources: dict[str, set[str]],
         gauss_seidel: bool,
         threads: int,
+        threaded: Sequence[bool] | None = None,
     ) -> None:
         self.pre, self.advance = pre, advance
         self.waves = waves(names, sources, gauss_seidel)
-        widest = max((len(w) for w in self.waves), default=1)
+        ok = [True] * len(names) if threaded is None else list(threaded)
+        pooled = [[i for i in w if ok[i]] for w in self.waves]
+        widest = max((len(w) for w in pooled), default=1)
         #: threads in use: the asked number, at most the widest wave (the caller's thread is one)
         self.threads = max(1, min(int(threads), widest))
-        self._chunks = [_chunks(w, self.threads) for w in self.waves]
+        self._serial = [[i for i in w if not ok[i]] for w in self.waves]
+        self._chunks = [_chunks(w, self.threads) for w in pooled]
         self._pool = ThreadPoolExecutor(self.threads - 1, "dmeda-step") if self.threads > 1 else None
         self._rest: list[int] = []  # waves not run after a failure, for finish()
 
@@ -130,10 +138,10 @@ class ParallelStepper:
             self.pre[i](k, t)
         chunks = self._chunks[w]
         pool = self._pool
-        if pool is None or len(chunks) == 1:
+        if pool is None or len(chunks) <= 1:
             return self._run_chunk(self.waves[w], k, t, h)
         futures = [pool.submit(self._run_chunk, c, k, t, h) for c in chunks[1:]]
-        failed = self._run_chunk(chunks[0], k, t, h)
+        failed = self._run_chunk(self._serial[w] + chunks[0], k, t, h)
         for f in futures:
             failed += f.result()  # every thread has finished before anything is raised
         return failed

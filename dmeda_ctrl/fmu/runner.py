@@ -111,7 +111,9 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
     stepper = None
     if plan.system.options.threads > 1:
         names = [b.name for b in seq]
-        stepper = ParallelStepper(names, pre, advance, sources_of(plan.system.connections), gs, plan.threads)
+        cs = [isinstance(b, FMUBlock) and b.interface == "CS" for b in seq]
+        sources = sources_of(plan.system.connections)
+        stepper = ParallelStepper(names, pre, advance, sources, gs, plan.threads, threaded=cs)
         plan.threads = stepper.threads
     started = time.perf_counter()
     last, k, i = -1, 0, 0

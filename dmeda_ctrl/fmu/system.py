@@ -41,6 +41,20 @@ A run whose values become non-finite raises :class:`~dmeda_ctrl.errors.Divergenc
 (:func:`~dmeda_ctrl.fmu.results.check_finite`); a terminate request or a discarded step of
 an FMU ends the run early with what was computed so far (:attr:`SystemResult.stopped`).
 The run itself is :mod:`.runner` (the loop) on a :mod:`.plan` (prepared once).
+
+Algebraic loops (``algebraic_loops="solve"``, the default): each loop is torn at the
+feedthrough inputs of a few of its blocks and solved, where the feedthrough blocks are
+evaluated (at initialisation and at every communication point, under both orders and the
+stage coupling), by Newton iteration with a forward-difference Jacobian from the previous
+point's solution, to ``loop_tolerance`` within ``loop_iterations``. A loop without a solution
+there (a singular Jacobian, non-finite values, no convergence) stops the run with
+:class:`~dmeda_ctrl.errors.AlgebraicLoopError` (CLI exit 1) naming the loop, its tearing
+variables, the time and the residual; a loop through Integer/Boolean signals is refused
+before the run. ``meta["algebraic_loops"]`` counts the solves, iterations and evaluations.
+Parallel stepping (``threads > 1``, :mod:`.parallel`): the ``doStep`` calls of a step run
+on a thread pool (Jacobi: all of them; Gauss–Seidel: waves that keep the sequence's reads).
+Systems with an algebraic loop or ``threads > 1`` run the Python loop: the compiled loop of
+:mod:`.cloop` does neither (``meta["loop"]`` says so).
 """
 
 from __future__ import annotations
