@@ -687,3 +687,15 @@ def test_cosim_system_algebraic_loops_solved_refused_and_failing(cli, tmp_path):
     )
     proc = cli("fmu", "cosim", str(tmp_path / "gain.fmu"), "--threads", "2")
     assert proc.returncode == 2 and "--threads applies to --system" in proc.stderr
+
+
+def test_cosim_system_threads_same_csv_and_limit(cli, tmp_path):
+    """--threads 2 on the loop system writes the same CSV as one thread; 65 > the workers limit: exit 2."""
+    toml = _loop_toml(tmp_path, 0.5, -2.0)
+    one, two = tmp_path / "one.csv", tmp_path / "two.csv"
+    assert cli("fmu", "cosim", "--system", str(toml), "--csv", str(one)).returncode == 0
+    proc = cli("fmu", "cosim", "--system", str(toml), "--csv", str(two), "--threads", "2", "--json")
+    assert proc.returncode == 0 and json.loads(proc.stdout)["meta"]["threads"] == 2
+    assert one.read_bytes() == two.read_bytes()
+    proc = cli("fmu", "cosim", "--system", str(toml), "--threads", "65")
+    assert proc.returncode == 2 and "set DMEDA_MAX_WORKERS to raise it" in proc.stderr

@@ -209,6 +209,15 @@ def _cosim_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
         help="--system: FMU outputs to record, as instance.output patterns (default: the connected "
         "outputs and the Float64/Real ones)",
     )
+    _system_master_arguments(p)
+    p.add_argument(
+        "--csv", metavar="FILE", help="write the recorded outputs as CSV (.npz: NumPy arrays, by the suffix)"
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def _system_master_arguments(p: argparse.ArgumentParser) -> None:
+    """The ``--system`` options of algebraic loops and parallel stepping."""
     p.add_argument(
         "--algebraic-loops",
         choices=("solve", "refuse"),
@@ -235,10 +244,6 @@ def _cosim_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
         help="--system: threads stepping the FMUs of a communication step concurrently (default 1; "
         "the same numbers; at most DMEDA_MAX_WORKERS)",
     )
-    p.add_argument(
-        "--csv", metavar="FILE", help="write the recorded outputs as CSV (.npz: NumPy arrays, by the suffix)"
-    )
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
 def _check_export_options(args: argparse.Namespace, kind: str) -> None:

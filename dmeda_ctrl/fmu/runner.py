@@ -374,16 +374,21 @@ def build_result(
         "connections": [str(c) for c in plan.system.connections],
     }
     if plan.loops:
-        meta["algebraic_loops"] = [
-            {
-                "cycle": list(s.loop.cycle),
-                "blocks": list(s.loop.blocks),
-                "tearing": list(s.loop.tearing),
-                **s.stats,
-            }
-            for s in plan.solvers
-        ]
+        meta["algebraic_loops"] = _loop_meta(plan)
     return SystemResult(plan.grid[:n].copy(), outputs, states, stopped, meta)
+
+
+def _loop_meta(plan: RunPlan) -> list[dict[str, Any]]:
+    """Per algebraic loop: its cycle, blocks, tearing variables and Newton counters."""
+    return [
+        {
+            "cycle": list(s.loop.cycle),
+            "blocks": list(s.loop.blocks),
+            "tearing": list(s.loop.tearing),
+            **s.stats,
+        }
+        for s in plan.solvers
+    ]
 
 
 #: Names that moved to :mod:`.plan` (importable from here for one more release).
