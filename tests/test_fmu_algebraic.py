@@ -108,6 +108,7 @@ def test_linear_loop_of_two_fmus_equals_its_closed_form(order):
     np.testing.assert_allclose(res.outputs["a.y"], 1.0 + 0.5 * au + t, rtol=0, atol=1e-10)
     stats = res.meta["algebraic_loops"][0]
     assert res.complete and stats["blocks"] == ["a", "b"] and stats["max_iterations"] == 1
+    assert stats["jacobians"] == 1  # linear: the first Jacobian serves every point (chord steps)
     assert res.meta["loop"].startswith("python (an algebraic loop")
 
 

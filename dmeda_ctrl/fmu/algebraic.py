@@ -15,7 +15,10 @@ inputs the loop's blocks are evaluated once in dependency order, which gives the
 ``g(x)`` their sources now hold; :class:`LoopSolver` solves ``r(x) = g(x) - x = 0`` by
 Newton's method with a forward-difference Jacobian, starting from the previous
 communication point's solution, until ``|r_i| <= tolerance · max(1, |x_i|)`` for every
-component. A singular Jacobian, non-finite values or no convergence within the iteration
+component. The Jacobian is kept from iterate to iterate and point to point (a chord
+iteration) as long as each step with it cuts the scaled residual tenfold; otherwise it is
+recomputed, at the better of the two points (a step with a fresh Jacobian is a Newton step,
+always taken). A singular Jacobian, non-finite values or no convergence within the iteration
 limit raise :class:`~dmeda_ctrl.errors.AlgebraicLoopError` naming the loop (its blocks, the
 cycle and the tearing variables), the time and the residual.
 """
@@ -36,6 +39,8 @@ __all__ = ["AlgebraicLoop", "LoopSolver", "find_algebraic_loop", "find_loops", "
 
 #: Condition number beyond which a loop's Jacobian is treated as singular.
 SINGULAR_CONDITION = 1e12
+#: A step with an earlier iterate's Jacobian must cut the scaled residual by this factor.
+CHORD_CONTRACTION = 0.1
 
 
 def find_algebraic_loop(blocks: Sequence[Block], connections: Sequence[Any]) -> list[str] | None:
@@ -336,7 +341,8 @@ class LoopSolver:
         self.slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
         self.n = int(bounds[-1])
         #: counters for the run summary
-        self.stats = {"solves": 0, "iterations": 0, "max_iterations": 0, "evaluations": 0}
+        self.stats = {"solves": 0, "iterations": 0, "max_iterations": 0, "evaluations": 0, "jacobians": 0}
+        self._jac: np.ndarray | None = None  # kept from point to point while it contracts
 
     def _x(self) -> np.ndarray:
         x = np.empty(self.n)
@@ -389,19 +395,27 @@ class LoopSolver:
             Singular Jacobian, non-finite values or no convergence.
         """
         x = self._x()
+        r = self.residual(k, t, x)
+        err = self._error(r, x, t)
         it = 0
-        while True:
-            r = self.residual(k, t, x)
-            err = self._error(r, x, t)
-            if err <= self.tolerance:
-                break
+        while err > self.tolerance:
             if it == self.max_iterations:
                 raise AlgebraicLoopError(
                     f"{self.loop.describe()}: Newton iteration did not converge in {it} iterations at "
                     f"t = {t:.6g} s: residual {_norm(r):.3g} (scaled {err:.3g}, tolerance {self.tolerance:g})"
                 )
-            x = x + self._newton_step(k, t, x, r)
+            fresh = self._jac is None
+            if self._jac is None:
+                self._jac = self._jacobian(k, t, x, r)
+            x_new = x + np.linalg.solve(self._jac, -r)
+            r_new = self.residual(k, t, x_new)
+            err_new = self._error(r_new, x_new, t)
             it += 1
+            if not fresh and err_new > CHORD_CONTRACTION * err:
+                self._jac = None  # an earlier iterate's Jacobian contracts too little: a fresh one
+                if err_new > err:
+                    continue  # and from x, not from the worse point
+            x, r, err = x_new, r_new, err_new
         if self.final_pass:
             self.residual(k, t, x)
         s = self.stats
@@ -417,8 +431,9 @@ class LoopSolver:
             )
         return float(np.max(np.abs(r) / np.maximum(1.0, np.abs(x)))) if self.n else 0.0
 
-    def _newton_step(self, k: int, t: float, x: np.ndarray, r: np.ndarray) -> np.ndarray:
-        """``-J⁻¹ r`` with the forward-difference Jacobian of the residual at *x*."""
+    def _jacobian(self, k: int, t: float, x: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """The forward-difference Jacobian of the residual at *x* (checked not singular)."""
+        self.stats["jacobians"] += 1
         jac = np.empty((self.n, self.n))
         for j in range(self.n):
             dx = np.sqrt(np.finfo(float).eps) * max(1.0, abs(x[j]))
@@ -432,7 +447,7 @@ class LoopSolver:
                 f"{cond:.3g}): residual {_norm(r):.3g} (tolerance {self.tolerance:g}); the loop has no "
                 "unique solution there"
             )
-        return np.linalg.solve(jac, -r)
+        return jac
 
 
 def _norm(r: np.ndarray) -> float:
