@@ -17,7 +17,7 @@ Layers of the co-simulation side, bottom to top (each module imports only lower 
 import-linter contract in ``pyproject.toml`` keeps it so): FMI values and binding
 (:mod:`.values`, :mod:`.ffi`), archive reading (:mod:`.reader`), adapters (:mod:`.adapter_me`,
 :mod:`.adapter`), the ME integrator (:mod:`.events`), blocks (:mod:`.blocks`, :mod:`.native`),
-the prepared run (:mod:`.plan` with the algebraic-loop solvers of :mod:`.algebraic`,
+the prepared run (:mod:`.plan` with the algebraic-loop solvers of :mod:`.algebraic` and :mod:`.loopjac`,
 :mod:`.results`), the couplings, parallel stepping and the run loop (:mod:`.stage`,
 :mod:`.parallel`, :mod:`.runner`), the system (:mod:`.system`), the robot's master
 (:mod:`.master`), system files (:mod:`.systemspec`, :mod:`.ssp`, :mod:`.systemfile`) and the

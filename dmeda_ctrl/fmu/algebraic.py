@@ -13,7 +13,8 @@ self-cycle or the most in × out loop connections is taken) and the loop connect
 their feedthrough inputs are the tearing variables ``x``. With ``x`` written into those
 inputs the loop's blocks are evaluated once in dependency order, which gives the values
 ``g(x)`` their sources now hold; :class:`LoopSolver` solves ``r(x) = g(x) - x = 0`` by
-Newton's method with a forward-difference Jacobian, starting from the previous
+Newton's method with the Jacobian from the blocks' own derivatives where all of them provide
+them (:mod:`.loopjac`), else by forward differences, starting from the previous
 communication point's solution, until ``|r_i| <= tolerance · max(1, |x_i|)`` for every
 component. The Jacobian is kept from iterate to iterate and point to point (a chord
 iteration) as long as each step with it cuts the scaled residual tenfold; otherwise it is
@@ -323,6 +324,9 @@ class LoopSolver:
     final_pass : bool
         Evaluate the loop once more after convergence (a block reads a loop value without
         feedthrough that is computed after it).
+    chain : callable, optional
+        ``g'(x)`` from the blocks' own derivatives at their current values
+        (:class:`~dmeda_ctrl.fmu.loopjac.ChainJacobian`); None: finite differences.
     """
 
     def __init__(
@@ -333,8 +337,12 @@ class LoopSolver:
         tolerance: float,
         max_iterations: int,
         final_pass: bool = False,
+        chain: Callable[[], np.ndarray] | None = None,
     ) -> None:
-        self.loop, self.steps, self.torn = loop, steps, torn
+        self.loop, self.steps, self.torn, self.chain = loop, steps, torn, chain
+        #: how the Jacobian is computed, for the run summary
+        self.jacobian_kind = "finite differences" if chain is None else "directional derivatives"
+        self._last: np.ndarray | None = None  # the tearing values of the last evaluation
         self.tolerance, self.max_iterations, self.final_pass = tolerance, max_iterations, final_pass
         sizes = [d[sl].size for d, sl, _, _ in torn]
         bounds = np.cumsum([0, *sizes])
@@ -374,6 +382,7 @@ class LoopSolver:
             send(k, t)
             refresh(k, t)
         self.stats["evaluations"] += 1
+        self._last = x
         g = np.empty(self.n)
         for (_, _, s, ssl), sl in zip(self.torn, self.slices):
             g[sl] = s[ssl]
@@ -406,7 +415,7 @@ class LoopSolver:
                 )
             fresh = self._jac is None
             if self._jac is None:
-                self._jac = self._jacobian(k, t, x, r)
+                self._jac = self.jacobian(k, t, x, r)
             x_new = x + np.linalg.solve(self._jac, -r)
             r_new = self.residual(k, t, x_new)
             err_new = self._error(r_new, x_new, t)
@@ -431,15 +440,44 @@ class LoopSolver:
             )
         return float(np.max(np.abs(r) / np.maximum(1.0, np.abs(x)))) if self.n else 0.0
 
-    def _jacobian(self, k: int, t: float, x: np.ndarray, r: np.ndarray) -> np.ndarray:
-        """The forward-difference Jacobian of the residual at *x* (checked not singular)."""
+    def jacobian(
+        self, k: int, t: float, x: np.ndarray, r: np.ndarray, differences: bool = False
+    ) -> np.ndarray:
+        """The Jacobian of the residual at *x*, checked not singular.
+
+        Parameters
+        ----------
+        k : int
+            Communication point.
+        t : float
+            Time [s].
+        x, r : ndarray
+            Tearing variables and their residual.
+        differences : bool
+            Forward differences even where the blocks' own derivatives are available.
+
+        Returns
+        -------
+        ndarray
+            ``(n, n)``: ``g'(x) - I``.
+
+        Raises
+        ------
+        AlgebraicLoopError
+            Singular (condition number above :data:`SINGULAR_CONDITION`) or non-finite.
+        """
         self.stats["jacobians"] += 1
-        jac = np.empty((self.n, self.n))
-        for j in range(self.n):
-            dx = np.sqrt(np.finfo(float).eps) * max(1.0, abs(x[j]))
-            xp = x.copy()
-            xp[j] += dx
-            jac[:, j] = (self.residual(k, t, xp) - r) / (xp[j] - x[j])
+        if self.chain is not None and not differences:
+            if self._last is not x:
+                self.residual(k, t, x)  # the blocks at x (the last evaluation was elsewhere)
+            jac = self.chain() - np.eye(self.n)
+        else:
+            jac = np.empty((self.n, self.n))
+            for j in range(self.n):
+                dx = np.sqrt(np.finfo(float).eps) * max(1.0, abs(x[j]))
+                xp = x.copy()
+                xp[j] += dx
+                jac[:, j] = (self.residual(k, t, xp) - r) / (xp[j] - x[j])
         cond = np.linalg.cond(jac) if np.all(np.isfinite(jac)) else np.inf
         if not cond < SINGULAR_CONDITION:
             raise AlgebraicLoopError(

@@ -141,6 +141,7 @@ def signatures(fmi3: bool) -> dict[str, list[Any]]:
         "fmi2GetBoolean": [pv, vr, _c_size, _P(_c_int)],
         "fmi2SetBoolean": [pv, vr, _c_size, _P(_c_int)],
         "fmi2GetString": [pv, vr, _c_size, _P(ctypes.c_char_p)],
+        "fmi2GetDirectionalDerivative": [pv, vr, _c_size, vr, _c_size, pd, pd],
         "fmi2SetString": [pv, vr, _c_size, _P(ctypes.c_char_p)],
     }
     return sig

@@ -19,6 +19,7 @@ import numpy as np
 
 from .algebraic import AlgebraicLoop, LoopSolver, find_loops, unit_order
 from .blocks import Block, _noop2
+from .loopjac import chain_jacobian
 from .native import SignalBlock
 
 __all__ = ["RunPlan", "SystemParts", "feedthrough_order", "pull_send"]
@@ -169,7 +170,7 @@ class RunPlan:
         for c in loop.torn:
             (si, sv), (ti, tv) = c.source.split(".", 1), c.target.split(".", 1)
             specs.append((*by_name[ti].input_array(tv), *by_name[si].output_array(sv)))
-        return LoopSolver(
+        solver = LoopSolver(
             loop,
             steps * passes,
             specs,
@@ -177,6 +178,10 @@ class RunPlan:
             int(self.options.get("loop_iterations", 50)),
             final_pass=final,
         )
+        if passes == 1:  # the chain rule needs a dependency order
+            solver.chain = chain_jacobian(order, rest, loop.torn, solver.slices, by_name)
+            solver.jacobian_kind = "finite differences" if solver.chain is None else "directional derivatives"
+        return solver
 
     def _copies(self) -> dict[str, list[Callable[[int], None]]]:
         """Per target block: functions ``f(k)`` copying source outputs into its inputs."""

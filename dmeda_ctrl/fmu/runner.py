@@ -379,12 +379,13 @@ def build_result(
 
 
 def _loop_meta(plan: RunPlan) -> list[dict[str, Any]]:
-    """Per algebraic loop: its cycle, blocks, tearing variables and Newton counters."""
+    """Per algebraic loop: its cycle, blocks, tearing variables, Jacobian kind and Newton counters."""
     return [
         {
             "cycle": list(s.loop.cycle),
             "blocks": list(s.loop.blocks),
             "tearing": list(s.loop.tearing),
+            "jacobian": s.jacobian_kind,
             **s.stats,
         }
         for s in plan.solvers

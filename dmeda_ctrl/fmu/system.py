@@ -45,8 +45,10 @@ The run itself is :mod:`.runner` (the loop) on a :mod:`.plan` (prepared once).
 Algebraic loops (``algebraic_loops="solve"``, the default): each loop is torn at the
 feedthrough inputs of a few of its blocks and solved, where the feedthrough blocks are
 evaluated (at initialisation and at every communication point, under both orders and the
-stage coupling), by Newton iteration with a forward-difference Jacobian (kept while it
-contracts) from the previous point's solution, to ``loop_tolerance`` within ``loop_iterations``. A loop without a solution
+stage coupling), by Newton iteration from the previous point's solution, with the loop's
+Jacobian chained from the blocks' own derivatives (:mod:`.loopjac`: FMI 2 directional
+derivatives, CasADi for native blocks) or else by forward differences (kept while it
+contracts), to ``loop_tolerance`` within ``loop_iterations``. A loop without a solution
 there (a singular Jacobian, non-finite values, no convergence) stops the run with
 :class:`~dmeda_ctrl.errors.AlgebraicLoopError` (CLI exit 1) naming the loop, its tearing
 variables, the time and the residual; a loop through Integer/Boolean signals is refused

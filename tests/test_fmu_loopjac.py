@@ -1,0 +1,63 @@
+"""dmeda_ctrl.fmu.loopjac: a loop's Jacobian from FMI 2 directional derivatives and CasADi,
+against its closed form and forward differences; finite differences where an FMU has none."""
+
+from __future__ import annotations
+
+import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
+import numpy as np
+from test_fmu_algebraic import _gain, _ring, gain_fmu
+
+from dmeda_ctrl.fmu.blocks import FMUBlock
+from dmeda_ctrl.fmu.plan import RunPlan
+from dmeda_ctrl.fmu.system import System
+
+_PA, _PB = {"k": 0.3, "c": 1.0, "q": 0.8}, {"k": -0.6, "c": -0.5, "q": 1.5}
+
+
+def _solver(system):
+    system.check()
+    plan = RunPlan(system, 0.0, 0.1, 1)
+    plan.prepare()
+    (solver,) = plan.solvers
+    return solver
+
+
+def test_directional_derivatives_give_the_closed_form_jacobian():
+    """Ring of two gain FMUs torn at a.u: g(u) = y_b(y_a(u)), so g'(u) = (k_b + q_b cos y_a)
+    (k_a + q_a cos u); the chain through fmi2GetDirectionalDerivative equals it to 1e-12,
+    forward differences to 1e-6."""
+    with _ring(_PA, _PB) as system:
+        solver = _solver(system)
+        assert solver.jacobian_kind == "directional derivatives"
+        for u in (-1.0, 0.2, 2.5):
+            x = np.array([u])
+            r = solver.residual(0, 0.0, x)
+            ya = _PA["c"] + _PA["k"] * u + _PA["q"] * np.sin(u)
+            exact = (_PB["k"] + _PB["q"] * np.cos(ya)) * (_PA["k"] + _PA["q"] * np.cos(u)) - 1.0
+            np.testing.assert_allclose(solver.jacobian(0, 0.0, x, r), [[exact]], rtol=0, atol=1e-12)
+            fd = solver.jacobian(0, 0.0, x, r, differences=True)
+            np.testing.assert_allclose(fd, [[exact]], rtol=0, atol=1e-6)
+
+
+def test_an_fmu_without_directional_derivatives_falls_back_to_differences():
+    """Feedthrough (y = u, no providesDirectionalDerivative) in a ring with a native gain
+    ``y = 1 + 0.5 u``: finite differences, and the loop's value u = 1 / (1 - 0.5) = 2."""
+    ft = FMUBlock("ft", cache.reference_fmu("Feedthrough", 2))
+    conns = [("ft.Float64_continuous_output", "g.u1"), ("g.y", "ft.Float64_continuous_input")]
+    with System([ft, _gain("g", 0.5, 1.0)], conns) as system:
+        res = system.run(0.2, 0.1)
+    (stats,) = res.meta["algebraic_loops"]
+    assert stats["jacobian"] == "finite differences"
+    np.testing.assert_allclose(res.outputs["g.y"], 2.0, rtol=0, atol=1e-10)
+
+
+def test_native_and_fmu_blocks_chain_together():
+    """A gain FMU and a native gain (CasADi ∂y/∂u) in one loop: directional derivatives,
+    a.u = c_g + k_g (c_a + k_a a.u + t)."""
+    a = FMUBlock("a", gain_fmu())
+    conns = [("a.y", "g.u1"), ("g.y", "a.u")]
+    with System([a, _gain("g", -2.0, 3.0)], conns, {"a.k": 0.5, "a.c": 1.0}) as system:
+        res = system.run(0.3, 0.1)
+    assert res.meta["algebraic_loops"][0]["jacobian"] == "directional derivatives"
+    t = res.time
+    np.testing.assert_allclose(res.outputs["g.y"], (3.0 - 2.0 * (1.0 + t)) / 2.0, rtol=0, atol=1e-10)
