@@ -204,6 +204,7 @@ def test_fmu_thread_rows_give_the_speedup_over_one_thread():
     from dmeda_ctrl.bench.exp_planning import _thread_rows
 
     par = {"us_per_step": {"1": 300.0, "2": 200.0}, "threads_used": 2, "speedup_rounds": 1.4}
+    par["control_speedup"] = 1.9
     rows = _thread_rows(par)
     assert rows[0] == {
         "threads": 1,
@@ -211,5 +212,7 @@ def test_fmu_thread_rows_give_the_speedup_over_one_thread():
         "us_per_step": 300.0,
         "speedup": 1.0,
         "speedup_median_of_rounds": 1.0,
+        "control_two_threads_hashing": None,
     }
     assert rows[1]["speedup"] == pytest.approx(1.5, rel=1e-15) and rows[1]["speedup_median_of_rounds"] == 1.4
+    assert rows[1]["control_two_threads_hashing"] == 1.9

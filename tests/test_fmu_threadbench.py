@@ -14,5 +14,6 @@ def test_thread_benchmark_reports_both_thread_counts(tmp_path):
     assert set(res["us_per_step"]) == {"1", "2"} and res["threads_used"] == 2 and res["identical"]
     us = res["us_per_step"]
     assert res["speedup"] == pytest.approx(us["1"] / us["2"], rel=1e-12) and res["speedup_rounds"] > 0
+    assert res["control_speedup"] > 0
     with pytest.raises(BenchmarkError, match="bad thread benchmark set-up"):
         thread_benchmark(tmp_path, threads=1)

@@ -429,6 +429,7 @@ def _thread_rows(par: dict[str, Any]) -> list[dict[str, Any]]:
             "us_per_step": us,
             "speedup": one / us,
             "speedup_median_of_rounds": 1.0 if n == "1" else par["speedup_rounds"],
+            "control_two_threads_hashing": None if n == "1" else par.get("control_speedup"),
         }
         for n, us in par["us_per_step"].items()
     ]

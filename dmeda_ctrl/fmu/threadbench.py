@@ -7,12 +7,18 @@ step; each is driven by the next one's position (``o_{i+1}.y -> o_i.u``, no dire
 feedthrough). The same system runs with one thread and with *threads* threads in
 interleaved rounds (load changes hit both alike); the report gives the medians of the
 loops' wall times, the speed-up (ratio of the medians, and median of the per-round
-ratios), and checks that every run recorded bitwise the same values.
+ratios), and checks that every run recorded bitwise the same values. A control measures
+what the machine offers at that moment: the same speed-up of two threads hashing (SHA-256
+releases the interpreter lock) in the same rounds — on a shared machine whose cores are
+busy it is near 1, and so is any speed-up of the FMUs.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -68,6 +74,24 @@ def _ring(path: Path, n: int, threads: int) -> System:
     return System(blocks, conns, params, start, options=SystemOptions(threads=threads))
 
 
+def _control(data: bytes) -> tuple[float, float]:
+    """Wall time of hashing *data* twice on one thread, and once on each of two threads."""
+
+    def work() -> None:
+        hashlib.sha256(data).digest()
+
+    began = time.perf_counter()
+    work()
+    work()
+    one = time.perf_counter() - began
+    began = time.perf_counter()
+    other = threading.Thread(target=work)
+    other.start()
+    work()
+    other.join()
+    return one, time.perf_counter() - began
+
+
 def thread_benchmark(
     folder: Path,
     duration: float = 1.0,
@@ -100,7 +124,8 @@ def thread_benchmark(
         ``us_per_step`` (medians of wall time per communication step, by thread count),
         ``speedup`` (ratio of the medians), ``speedup_rounds`` (median of the per-round
         ratios), ``threads_used``, ``identical`` (always True: a difference raises),
-        ``cpu_count`` and the set-up.
+        ``control_speedup`` (two hashing threads against one, the machine's share of a
+        second core), ``cpu_count`` and the set-up.
 
     Raises
     ------
@@ -113,7 +138,10 @@ def thread_benchmark(
     walls: dict[int, list[float]] = {1: [], int(threads): []}
     reference: dict[str, np.ndarray] | None = None
     steps, used = 0, 1
+    control: list[tuple[float, float]] = []
+    data = bytes(8 * 2**20)
     for _ in range(int(rounds)):
+        control.append(_control(data))
         for n_threads in walls:
             with _ring(path, int(fmus), n_threads) as system:
                 res = system.run(duration, step)
@@ -138,5 +166,6 @@ def thread_benchmark(
         "speedup": float(np.median(one) / np.median(many)),
         "speedup_rounds": float(np.median(np.array(one) / np.array(many))),
         "identical": True,
+        "control_speedup": float(np.median([a for a, _ in control]) / np.median([b for _, b in control])),
         "note": "wall time of the stepping loop, medians of interleaved rounds on a shared machine",
     }
