@@ -153,10 +153,10 @@ class SystemOptions:
     loop_iterations : int
         Newton iterations allowed per loop and communication point.
     threads : int
-        Threads stepping the blocks of one communication step concurrently
-        (:mod:`~dmeda_ctrl.fmu.parallel`); at most the number of blocks are started, at
-        most the ``workers`` limit (``DMEDA_MAX_WORKERS``). Results are bitwise those of
-        one thread.
+        Threads stepping the Co-Simulation FMUs of one communication step concurrently
+        (:mod:`~dmeda_ctrl.fmu.parallel`; ME FMUs and native blocks step on the calling
+        thread); at most as many as CS FMUs can step together, at most the ``workers``
+        limit (``DMEDA_MAX_WORKERS``). Results are bitwise those of one thread.
 
     Examples
     --------
