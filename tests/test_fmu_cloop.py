@@ -80,7 +80,9 @@ def test_a_grid_other_than_t0_plus_k_h_runs_in_python():
 
     opts = SimpleNamespace(options=SystemOptions())
     grid = np.array([0.0, 0.3, 0.6, 0.9, 1.0])
-    plan = SimpleNamespace(system=opts, t0=0.0, h=0.3, n=4, grid=grid, blocks=[], copies={}, loops=[])
+    plan = SimpleNamespace(
+        system=opts, t0=0.0, h=0.3, n=4, grid=grid, blocks=[], copies={}, loops=[], threads=1
+    )
     assert why_not(plan) == "the communication points are not t0 + k h (a shortened last step)"
     plan.grid = 0.3 * np.arange(5)
     assert why_not(plan) is None  # (no blocks: nothing else to refuse)

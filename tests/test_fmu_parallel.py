@@ -71,7 +71,7 @@ def test_threads_give_bitwise_the_numbers_of_one_thread(order, widest):
     one = _runs(order, 1)
     assert one.meta["threads"] == 1 and _runs(order, 2).meta["threads"] == 2
     assert _runs(order, 8).meta["threads"] == widest
-    assert _runs(order, 2).meta["loop"].startswith("python (threads")
+    assert _runs(order, 2).meta["loop"] == "python (2 threads step the FMUs (Python threads))"
     for threads in (2, 8):
         other = _runs(order, threads)
         assert other.outputs.keys() == one.outputs.keys()
@@ -114,6 +114,16 @@ def test_only_co_simulation_fmus_go_to_the_threads():
     for key, values in runs[0].outputs.items():
         assert np.array_equal(runs[1].outputs[key], values), key
     assert runs[0].outputs["acc.y"][-1] > 0.1  # the native block integrated o0's position
+
+
+def test_one_fmu_with_threads_keeps_the_compiled_loop():
+    """Nothing to step concurrently: no pool, the compiled loop, the same values."""
+    runs = []
+    for threads in (1, 4):
+        with System([FMUBlock("o", oscillator_fmu())], options=SystemOptions(threads=threads)) as system:
+            runs.append(system.run(0.1, 0.01))
+    assert [r.meta["threads"] for r in runs] == [1, 1] and runs[1].meta["loop"] == runs[0].meta["loop"]
+    assert np.array_equal(runs[1].outputs["o.y"], runs[0].outputs["o.y"])
 
 
 def test_thread_counts_are_checked():

@@ -105,8 +105,8 @@ def why_not(plan: RunPlan) -> str | None:
         return f"coupling {opts.coupling} runs in Python"
     if plan.loops:
         return "an algebraic loop is solved by Newton iteration in Python"
-    if opts.threads > 1:
-        return "threads > 1 step the FMUs on Python threads"
+    if plan.threads > 1:
+        return f"{plan.threads} threads step the FMUs (Python threads)"
     last = plan.t0 + plan.n * plan.h
     if plan.grid.size != plan.n + 1 or float(plan.grid[-1]) != last:
         return "the communication points are not t0 + k h (a shortened last step)"

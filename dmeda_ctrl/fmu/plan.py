@@ -114,8 +114,8 @@ class RunPlan:
         self.options = dict(system.options.__dict__)
         #: "compiled" (the C loop of :mod:`.cloop`) or "python (why)", set by the run loop
         self.loop_kind = "python"
-        #: threads stepping the blocks (the option, cut to the blocks by the run loop)
-        self.threads = int(getattr(system.options, "threads", 1))
+        #: threads stepping the FMUs (set by the run loop: the option, cut to the FMUs)
+        self.threads = 1
 
     def step_at(self, k: int) -> float:
         """Length of communication step *k* [s].

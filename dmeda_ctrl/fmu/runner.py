@@ -104,17 +104,11 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
     short_k, hk = plan.short_k, h
     timeout = plan.system.options.timeout
     floats = {key: arr for key, _, arr in recs if arr.dtype.kind == "f"}
+    stepper = _stepper(plan, seq, pre, advance, gs)
     loop, why = compiled_loop(plan, recs, seq, [gs or b.name not in ft for b in seq], gs)
     plan.loop_kind = "compiled" if loop is not None else f"python ({why})"
     if loop is not None:
         return _loop_compiled(plan, loop, recs, wall, (exchange, rec_pairs, pre, advance))
-    stepper = None
-    if plan.system.options.threads > 1:
-        names = [b.name for b in seq]
-        cs = [isinstance(b, FMUBlock) and b.interface == "CS" for b in seq]
-        sources = sources_of(plan.system.connections)
-        stepper = ParallelStepper(names, pre, advance, sources, gs, plan.threads, threaded=cs)
-        plan.threads = stepper.threads
     started = time.perf_counter()
     last, k, i = -1, 0, 0
     try:
@@ -155,6 +149,24 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
             stepper.close()
     check_finite(plan.grid, floats, n)
     return n, None, time.perf_counter() - started
+
+
+def _stepper(
+    plan: RunPlan, seq: list[Block], pre: list[Any], advance: list[Any], gs: bool
+) -> ParallelStepper | None:
+    """The thread pool of ``threads > 1`` (None when no two CS FMUs can step together)."""
+    plan.threads = 1
+    if plan.system.options.threads == 1:
+        return None
+    names = [b.name for b in seq]
+    cs = [isinstance(b, FMUBlock) and b.interface == "CS" for b in seq]
+    sources = sources_of(plan.system.connections)
+    stepper = ParallelStepper(names, pre, advance, sources, gs, plan.system.options.threads, threaded=cs)
+    if stepper.threads == 1:
+        stepper.close()
+        return None
+    plan.threads = stepper.threads
+    return stepper
 
 
 def _rest(pre: list[Any], advance: list[Any], i: int) -> Callable[[int, float, float], None]:
