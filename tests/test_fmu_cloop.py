@@ -86,3 +86,41 @@ def test_a_grid_other_than_t0_plus_k_h_runs_in_python():
     assert why_not(plan) == "the communication points are not t0 + k h (a shortened last step)"
     plan.grid = 0.3 * np.arange(5)
     assert why_not(plan) is None  # (no blocks: nothing else to refuse)
+
+
+def _mixed_fmu():
+    """FMI 2 CS: ``y1 = u1`` (feedthrough), ``ẋ = u2``, ``y2 = x`` (u2 without feedthrough)."""
+    import casadi as ca
+
+    from dmeda_ctrl.fmu import export_model
+
+    x, u, p = ca.SX.sym("x"), ca.SX.sym("u", 2), ca.SX.sym("p", 0)
+    ode = ca.Function("ode", [x, u, p], [u[1]])
+    y = ca.Function("y", [x, u, p], [u[0], x], ["x", "u", "p"], ["y1", "y2"])
+    path = cache.ROOT / "mixed_fmi2_cs.fmu"
+    if not path.exists():
+        export_model(
+            ode, path, fmi="2.0", interface="cs", states=["x"], inputs=["u1", "u2"], outputs=y, step=1e-3
+        )
+    return path
+
+
+def test_an_input_sent_again_after_its_later_source_compiled_and_in_python(monkeypatch):
+    """A.y1 -> B.u (B: y = 3 + 0.5 u + t), B.y -> A.u2 (no feedthrough, but B comes after A):
+    A steps with u2 = B.y(t_k) = 3 + t_k, so x_A(t_n) = Σ h (3 + t_k); compiled = Python bitwise."""
+    from test_fmu_algebraic import gain_fmu
+
+    def run():
+        blocks = [FMUBlock("A", _mixed_fmu()), FMUBlock("B", gain_fmu())]
+        conns = [("A.y1", "B.u"), ("B.y", "A.u2")]
+        with System(blocks, conns, {"B.k": 0.5, "B.c": 3.0}) as s:
+            return s.run(0.5, 0.05)
+
+    fast = run()
+    monkeypatch.setenv("DMEDA_FMU_COMPILED_LOOP", "0")
+    slow = run()
+    assert fast.meta["loop"] == "compiled" and slow.meta["loop"].startswith("python")
+    _same(fast, slow)
+    tk = fast.time
+    expect = np.concatenate([[0.0], np.cumsum(0.05 * (3.0 + tk[:-1]))])
+    np.testing.assert_allclose(fast.outputs["A.y2"], expect, rtol=0, atol=1e-12)

@@ -98,3 +98,31 @@ def test_pull_send_runs_every_copy_in_order_then_sends(n):
     pull = pull_send(copies, lambda k, t: log.append(("send", k, t)))
     pull(4, 0.25)
     assert log == [(f"copy{i}", 4, 0.0) for i in range(n)] + [("send", 4, 0.25)]
+
+
+def _late_system(coupling: str = "zoh") -> System:
+    """A (y1 = u1, ẋ = u2, y2 = x) -> B (y = 2 u) -> A.u2, A.u1 = t: A.u2 has no feedthrough
+    but its source B comes after A in the feedthrough order."""
+    x, u, t, p = ca.SX.sym("x"), ca.SX.sym("u", 2), ca.SX.sym("t"), ca.SX.sym("p", 0)
+    fa = ca.Function("A", [x, u, t, p], [ca.vertcat(u[0], x), u[1]])
+    a = NativeBlock("A", fa, ["u1", "u2"], ["y1", "y2"], states=["x"], x0=[0.0])
+    sig = SignalBlock("s", ["y"], lambda times: times[:, None])
+    conns = [("s.y", "A.u1"), ("A.y1", "B.u1"), ("B.y1", "A.u2")]
+    from dmeda_ctrl.fmu.system import SystemOptions
+
+    return System([a, _gain("B", 2.0), sig], conns, options=SystemOptions(coupling=coupling))
+
+
+def test_an_input_whose_source_comes_later_is_sent_again_after_it():
+    """Zero-order hold: A.u2 held at B.y(t_k) = 2 t_k over each step, so x(t_n) = Σ h 2 t_k
+    (RK4 exact for a constant rate); stage coupling: ẋ = 2 t, x = t². The value
+    of the step before (2 t_{k-1}) would give x(1) = 0.72 instead of 0.90 at h = 0.1."""
+    with _late_system() as system:
+        res = system.run(1.0, 0.1)
+    tk = res.time
+    expect = np.concatenate([[0.0], np.cumsum(0.1 * 2.0 * tk[:-1])])
+    np.testing.assert_allclose(res.outputs["A.y2"], expect, rtol=0, atol=1e-12)
+    with _late_system("stage") as system:
+        res = system.run(1.0, 0.1)
+    # 1e-9: the stage integrator's own rounding is 3e-11 here; a stale input would be O(h)
+    np.testing.assert_allclose(res.outputs["A.y2"], res.time**2, rtol=0, atol=1e-9)

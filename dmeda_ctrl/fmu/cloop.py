@@ -156,6 +156,8 @@ class CompiledLoop:
         for _ in range(plan.passes):
             for b in plan.ft_blocks:
                 self._exchange(ex, by_name[b.name], refresh=True)
+        for b, conns in plan.late:
+            self._pull(ex, by_name[b.name], [plan.connection_copy(c) for c in conns])
         for b in plan.other:
             if plan.copies[b.name]:
                 self._exchange(ex, by_name[b.name], refresh=False)
@@ -188,9 +190,12 @@ class CompiledLoop:
             for buf in outs:
                 self._xfer(ex, b, buf, get=True)
 
-    def _pull(self, ex: list[tuple[Any, ...]], b: FMUBlock) -> tuple[list[Any], list[Any]]:
-        """The copies into *b*'s inputs and their set calls; returns *b*'s buffers."""
-        for c in self.plan.copies[b.name]:
+    def _pull(
+        self, ex: list[tuple[Any, ...]], b: FMUBlock, copies: list[Any] | None = None
+    ) -> tuple[list[Any], list[Any]]:
+        """The copies into *b*'s inputs (default: all) and their set calls; returns *b*'s buffers."""
+        chosen: list[Any] = self.plan.copies[b.name] if copies is None else copies
+        for c in chosen:
             d_arr, d_sl, s_arr, s_sl = c.spec[4], c.spec[1], c.spec[5], c.spec[3]  # type: ignore[attr-defined]
             (d, nd), (s, ns) = _ptr(d_arr, d_sl), _ptr(s_arr, s_sl)
             ex.append((_COPY, 0, 0, d, s, min(nd, ns)))

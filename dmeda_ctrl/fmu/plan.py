@@ -20,7 +20,7 @@ import numpy as np
 from .algebraic import AlgebraicLoop, LoopSolver, find_loops, unit_order
 from .blocks import Block, _noop2
 from .loopjac import chain_jacobian
-from .native import SignalBlock
+from .native import NativeBlock, SignalBlock
 
 __all__ = ["RunPlan", "SystemParts", "feedthrough_order", "pull_send"]
 
@@ -151,6 +151,29 @@ class RunPlan:
             self.units = list(ft)
         self.ft_blocks = ft
         self.other = [b for b in self.blocks if b not in ft]
+        self.late = self._late_inputs()
+
+    def _late_inputs(self) -> list[tuple[Block, list[Any]]]:
+        """Feedthrough blocks with inputs whose source is evaluated at or after them.
+
+        Such an input has no direct feedthrough (else the order would put its source first),
+        but the block still steps with it: after every unit is evaluated it is copied and
+        sent again (a native block re-evaluated). Inside a loop its own final pass does it.
+        """
+        unit_of = {n: i for i, u in enumerate(self.units) for n in _unit_names(u)}
+        out = []
+        for b in self.ft_blocks:
+            conns = []
+            for c in self.system.connections:
+                si, ti = c.source.split(".", 1)[0], c.target.split(".", 1)[0]
+                if ti != b.name or si not in unit_of or unit_of[si] < unit_of[ti]:
+                    continue
+                if si != ti and unit_of[si] == unit_of[ti]:
+                    continue  # both in one loop: its final pass
+                conns.append(c)
+            if conns:
+                out.append((b, conns))
+        return out
 
     def _solver(self, loop: AlgebraicLoop) -> LoopSolver:
         """The Newton solver of *loop*: its blocks in order without the torn connections."""
@@ -165,7 +188,7 @@ class RunPlan:
             final = final or any(
                 position.get(c.source.split(".", 1)[0], -1) >= position[b.name] for c in into
             )
-            steps.append((_merge([self._connection_copy(c) for c in into]), b.send(), b.refresh()))
+            steps.append((_merge([self.connection_copy(c) for c in into]), b.send(), b.refresh()))
         specs = []
         for c in loop.torn:
             (si, sv), (ti, tv) = c.source.split(".", 1), c.target.split(".", 1)
@@ -187,11 +210,22 @@ class RunPlan:
         """Per target block: functions ``f(k)`` copying source outputs into its inputs."""
         out: dict[str, list[Callable[[int], None]]] = {b.name: [] for b in self.blocks}
         for c in self.system.connections:
-            out[c.target.split(".", 1)[0]].append(self._connection_copy(c))
+            out[c.target.split(".", 1)[0]].append(self.connection_copy(c))
         return {k: _merge(v) for k, v in out.items()}
 
-    def _connection_copy(self, c: Any) -> Callable[[int], None]:
-        """``copy(k)`` of connection *c* (a signal's table row, or the source's output array)."""
+    def connection_copy(self, c: Any) -> Callable[[int], None]:
+        """``copy(k)`` of one connection (a signal's table row, or the source's output array).
+
+        Parameters
+        ----------
+        c : Connection
+            A connection of the system (after :meth:`prepare` bound the buffers).
+
+        Returns
+        -------
+        callable
+            ``copy(k)`` at communication point k (its ``spec`` names the arrays).
+        """
         si, sv = c.source.split(".", 1)
         ti, tv = c.target.split(".", 1)
         src, dst = self.system.blocks[si], self.system.blocks[ti]
@@ -202,7 +236,8 @@ class RunPlan:
         return _copy(d_arr, d_sl, s_arr, s_sl)
 
     def exchange_calls(self) -> list[Callable[[int, float], None]]:
-        """Feedthrough blocks in order (copy, send, refresh; a loop: its Newton solve), then the others.
+        """Feedthrough blocks in order (copy, send, refresh; a loop: its Newton solve), their late
+        inputs (:meth:`_late_inputs`), then the others (copy, send).
 
         Returns
         -------
@@ -217,6 +252,9 @@ class RunPlan:
                     calls.append(solvers[id(u)])
                 else:
                     calls.append(_fused(self.copies[u.name], u.send(), u.refresh()))
+        for b, conns in self.late:
+            refresh = b.refresh() if isinstance(b, NativeBlock) else None
+            calls.append(_fused(_merge([self.connection_copy(c) for c in conns]), b.send(), refresh))
         for b in self.other:
             if self.copies[b.name]:
                 calls.append(_fused(self.copies[b.name], b.send(), None))

@@ -54,6 +54,14 @@ class StagePart:
             for b in plan.blocks
             if b.name not in ft and plan.copies[b.name]
         ]
+        # inputs evaluated after their block (no feedthrough through them): sent again
+        self._ft += [
+            (
+                pull_send([plan.connection_copy(c) for c in conns], b.send()),
+                b.refresh() if isinstance(b, NativeBlock) else _noop,
+            )
+            for b, conns in plan.late
+        ]
         if plan.loops:  # the plan's exchange: units in order (a loop: its Newton solve), then sends
             self._ft = [(call, _noop) for call in plan.exchange_calls()]
             self._plain_send = []
