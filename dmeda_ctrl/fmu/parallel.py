@@ -134,8 +134,12 @@ class ParallelStepper:
         return failed
 
     def _wave(self, w: int, k: int, t: float, h: float) -> list[tuple[int, Exception]]:
-        for i in self.waves[w]:
-            self.pre[i](k, t)
+        try:
+            for i in self.waves[w]:
+                self.pre[i](k, t)
+        except FMUStop:
+            self._rest = [-1]  # a block stopped before its step: the step is not completed
+            raise
         chunks = self._chunks[w]
         pool = self._pool
         if pool is None or len(chunks) <= 1:
