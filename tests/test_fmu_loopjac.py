@@ -61,3 +61,30 @@ def test_native_and_fmu_blocks_chain_together():
     assert res.meta["algebraic_loops"][0]["jacobian"] == "directional derivatives"
     t = res.time
     np.testing.assert_allclose(res.outputs["g.y"], (3.0 - 2.0 * (1.0 + t)) / 2.0, rtol=0, atol=1e-10)
+
+
+def test_fmi3_fmus_chain_their_directional_derivatives():
+    """The gain ring as FMI 3.0 Co-Simulation FMUs (``providesDirectionalDerivatives``, read
+    from the modelDescription): fmi3GetDirectionalDerivative gives the closed-form g'(u)."""
+    import casadi as ca
+
+    from dmeda_ctrl.fmu import export_model
+
+    x, u, p = ca.SX.sym("x"), ca.SX.sym("u"), ca.SX.sym("p", 3)
+    ode = ca.Function("ode", [x, u, p], [ca.SX(1.0)])
+    y = ca.Function("y", [x, u, p], [p[1] + p[0] * u + p[2] * ca.sin(u) + x], ["x", "u", "p"], ["y"])
+    path = cache.ROOT / "gain_fmi3_cs.fmu"
+    if not path.exists():
+        names = {"states": ["x"], "inputs": ["u"], "parameters": ["k", "c", "q"]}
+        start = {"k": 1.0, "c": 0.0, "q": 0.0}
+        export_model(ode, path, fmi="3.0", interface="cs", outputs=y, step=1e-3, start=start, **names)
+    params = {f"a.{k}": v for k, v in _PA.items()} | {f"b.{k}": v for k, v in _PB.items()}
+    blocks = [FMUBlock("a", path), FMUBlock("b", path)]
+    with System(blocks, [("a.y", "b.u"), ("b.y", "a.u")], params) as system:
+        solver = _solver(system)
+        assert solver.jacobian_kind == "directional derivatives"
+        x0 = np.array([0.7])
+        r = solver.residual(0, 0.0, x0)
+        ya = _PA["c"] + _PA["k"] * 0.7 + _PA["q"] * np.sin(0.7)
+        exact = (_PB["k"] + _PB["q"] * np.cos(ya)) * (_PA["k"] + _PA["q"] * np.cos(0.7)) - 1.0
+        np.testing.assert_allclose(solver.jacobian(0, 0.0, x0, r), [[exact]], rtol=0, atol=1e-12)

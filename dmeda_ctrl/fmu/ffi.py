@@ -111,6 +111,7 @@ def signatures(fmi3: bool) -> dict[str, list[Any]]:
             "fmi3ExitInitializationMode": [pv],
             "fmi3GetBinary": [pv, vr, _c_size, _P(_c_size), _P(ctypes.c_void_p), _c_size],
             "fmi3SetBinary": [pv, vr, _c_size, _P(_c_size), _P(ctypes.c_void_p), _c_size],
+            "fmi3GetDirectionalDerivative": [pv, vr, _c_size, vr, _c_size, pd, _c_size, pd, _c_size],
         }
         for name, (ctype, _, n3, _) in TYPES.items():
             if name != "Binary":

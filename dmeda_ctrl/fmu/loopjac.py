@@ -1,7 +1,8 @@
 """The Jacobian of a torn algebraic loop from the blocks' own derivatives (forward mode).
 
-Where every block of a loop can say how its outputs move with its inputs — an FMI 2.0 FMU
-declaring ``providesDirectionalDerivative`` (``fmi2GetDirectionalDerivative``), a native
+Where every block of a loop can say how its outputs move with its inputs — an FMU declaring
+directional derivatives (FMI 2 ``providesDirectionalDerivative``, FMI 3
+``providesDirectionalDerivatives``: ``fmi2/3GetDirectionalDerivative``), a native
 CasADi block (its symbolic Jacobian ``∂y/∂u``) — the derivative of the loop's map
 ``g(x)`` is propagated through the evaluation order instead of being approximated by
 finite differences: the tearing variables are seeded with the identity, each block maps the
@@ -17,6 +18,7 @@ from __future__ import annotations
 import ctypes
 from collections.abc import Mapping, Sequence
 from typing import Any
+from xml.etree import ElementTree
 
 import casadi as ca
 import numpy as np
@@ -56,10 +58,10 @@ def _bases(arrays: list[np.ndarray]) -> dict[int, int]:
 
 
 class _FMUDerivative:
-    """``fmi2GetDirectionalDerivative`` of the FMU's Real outputs with respect to its Real inputs."""
+    """``fmi2/3GetDirectionalDerivative`` of the FMU's Real outputs with respect to its Real inputs."""
 
     def __init__(self, block: FMUBlock, fn: Any) -> None:
-        self._fn = fn
+        self._fn, self._fmi3 = fn, block.adapter.fmi3
         ins, outs = block.exchange_buffers()
         self.ins = [b for b in ins if b.type in _REAL]
         self.outs = [b for b in outs if b.type in _REAL]
@@ -69,19 +71,25 @@ class _FMUDerivative:
         self._known = (ctypes.c_uint32 * max(len(known), 1))(*known)
         self._unknown = (ctypes.c_uint32 * max(len(unknown), 1))(*unknown)
         self._nk, self._nu = len(known), len(unknown)
-        self._seed = (ctypes.c_double * max(self._nk, 1))()
-        self._out = (ctypes.c_double * max(self._nu, 1))()
+        # values (FMI 3 arrays: more values than value references)
+        self._n_seed, self._n_sens = self.ports.n_in, self.ports.n_out
+        self._seed = (ctypes.c_double * max(self._n_seed, 1))()
+        self._out = (ctypes.c_double * max(self._n_sens, 1))()
         self.block = block
 
     def apply(self, seeds: np.ndarray) -> np.ndarray:
         adapter, fn = self.block.adapter, self._fn
-        out = np.zeros((self._nu, seeds.shape[1]))
-        seed = np.ctypeslib.as_array(self._seed)[: self._nk]
-        res = np.ctypeslib.as_array(self._out)[: self._nu]
+        out = np.zeros((self._n_sens, seeds.shape[1]))
+        seed = np.ctypeslib.as_array(self._seed)[: self._n_seed]
+        res = np.ctypeslib.as_array(self._out)[: self._n_sens]
+        known, unknown = (self._known, self._nk), (self._unknown, self._nu)
         for j in range(seeds.shape[1]):
             seed[:] = seeds[:, j]
-            status = fn(adapter._c, self._unknown, self._nu, self._known, self._nk, self._seed, self._out)
-            adapter._check(status, "fmi2GetDirectionalDerivative")
+            if self._fmi3:
+                status = fn(adapter._c, *unknown, *known, self._seed, self._n_seed, self._out, self._n_sens)
+            else:
+                status = fn(adapter._c, *unknown, *known, self._seed, self._out)
+            adapter._check(status, "GetDirectionalDerivative")
             out[:, j] = res
         return out
 
@@ -105,14 +113,28 @@ class _NativeDerivative:
 def _derivative(block: Block) -> _FMUDerivative | _NativeDerivative | None:
     if isinstance(block, NativeBlock):
         return _NativeDerivative(block)
-    if isinstance(block, FMUBlock) and not block.adapter.fmi3:
-        md = block.handle.model_description
-        part = md.coSimulation if block.interface == "CS" else md.modelExchange
-        lib = block.adapter._lib
-        fn = None if lib is None else lib.functions.get("fmi2GetDirectionalDerivative")
-        if part is not None and part.providesDirectionalDerivative and fn is not None:
+    if isinstance(block, FMUBlock):
+        lib, fmi3 = block.adapter._lib, block.adapter.fmi3
+        name = "fmi3GetDirectionalDerivative" if fmi3 else "fmi2GetDirectionalDerivative"
+        fn = None if lib is None else lib.functions.get(name)
+        if fn is not None and _provides(block):
             return _FMUDerivative(block, fn)
     return None
+
+
+def _provides(block: FMUBlock) -> bool:
+    """Whether the FMU declares directional derivatives for the interface in use."""
+    md = block.handle.model_description
+    part = md.coSimulation if block.interface == "CS" else md.modelExchange
+    if part is None:
+        return False
+    if not block.adapter.fmi3:
+        return bool(part.providesDirectionalDerivative)
+    # FMPy does not read FMI 3's providesDirectionalDerivatives: the attribute itself
+    tag = "CoSimulation" if block.interface == "CS" else "ModelExchange"
+    root = ElementTree.parse(block.handle.directory / "modelDescription.xml").getroot()
+    element = root.find(tag)
+    return element is not None and element.get("providesDirectionalDerivatives") in ("true", "1")
 
 
 class ChainJacobian:

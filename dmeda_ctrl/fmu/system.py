@@ -46,7 +46,7 @@ Algebraic loops (``algebraic_loops="solve"``, the default): each loop is torn at
 feedthrough inputs of a few of its blocks and solved, where the feedthrough blocks are
 evaluated (at initialisation and at every communication point, under both orders and the
 stage coupling), by Newton iteration from the previous point's solution, with the loop's
-Jacobian chained from the blocks' own derivatives (:mod:`.loopjac`: FMI 2 directional
+Jacobian chained from the blocks' own derivatives (:mod:`.loopjac`: FMI 2/3 directional
 derivatives, CasADi for native blocks) or else by forward differences (kept while it
 contracts), to ``loop_tolerance`` within ``loop_iterations``. A loop without a solution
 there (a singular Jacobian, non-finite values, no convergence) stops the run with
