@@ -26,7 +26,15 @@ import argparse
 import sys
 from typing import Any
 
-from ..cli import ArgumentParser, _common_options, add_output_file, emit, nonnegative_float, positive_float
+from ..cli import (
+    ArgumentParser,
+    _common_options,
+    add_output_file,
+    emit,
+    nonnegative_float,
+    positive_float,
+    positive_int,
+)
 from ..errors import FMUInputError
 from . import config_from_args
 from .fmu_cosim import compare_native, discrete_controller
@@ -232,6 +240,7 @@ def _cosim_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="--system: plot the recorded outputs, one axis per unit (.png or .svg, by the suffix)",
     )
+    _system_master_arguments(p)
     p.add_argument(
         "--out",
         metavar="DIR",
@@ -248,6 +257,36 @@ def _cosim_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
         help="--system: also write the system as an SSP archive (the FMUs, values, step and duration of the run)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def _system_master_arguments(p: argparse.ArgumentParser) -> None:
+    """The ``--system`` options of algebraic loops and parallel stepping."""
+    p.add_argument(
+        "--algebraic-loops",
+        choices=("solve", "refuse"),
+        default=None,
+        help="--system: solve a loop of direct-feedthrough signals by Newton iteration at each "
+        "communication point (default), or refuse it before the run",
+    )
+    p.add_argument(
+        "--loop-tolerance",
+        type=positive_float,
+        default=None,
+        help="--system: Newton tolerance of algebraic loops, |r| <= tol * max(1, |x|) (default 1e-10)",
+    )
+    p.add_argument(
+        "--loop-iterations",
+        type=positive_int,
+        default=None,
+        help="--system: Newton iterations allowed per loop and communication point (default 50)",
+    )
+    p.add_argument(
+        "--threads",
+        type=positive_int,
+        default=None,
+        help="--system: threads stepping the FMUs of a communication step concurrently (default 1; "
+        "the same numbers; at most DMEDA_MAX_WORKERS)",
+    )
 
 
 def _check_export_options(args: argparse.Namespace, kind: str) -> None:
@@ -518,6 +557,8 @@ def _system(args: argparse.Namespace, config: Any) -> int:
         overrides["record"] = tuple(args.record)
     _check_result_file(args)
     _check_report_options(args)
+    overrides.update({"algebraic_loops": args.algebraic_loops, "threads": args.threads})
+    overrides.update({"loop_tolerance": args.loop_tolerance, "loop_iterations": args.loop_iterations})
     system, defaults = load_system(args.system, config, **overrides)
     with system:
         duration = args.duration if args.duration is not None else defaults.get("duration", 10.0)
@@ -656,6 +697,12 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
     for flag in ("plot", "out", "force"):
         if getattr(args, flag):
             raise FMUInputError(f"--{flag} applies to --system (dmeda fmu cosim --system FILE)")
+    for flag in ("algebraic_loops", "loop_tolerance", "loop_iterations", "threads"):
+        if getattr(args, flag) is not None:
+            raise FMUInputError(
+                f"--{flag.replace('_', '-')} applies to --system (the plant mode couples one plant "
+                "FMU with the native controller)"
+            )
     mapping = _pairs(args.map, "--map")
     _check_result_file(args)
     duration = 10.0 if args.duration is None else args.duration

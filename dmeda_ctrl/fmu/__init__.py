@@ -18,8 +18,9 @@ import-linter contract in ``pyproject.toml`` keeps it so): FMI values and bindin
 (:mod:`.values`, :mod:`.ffi`), archive reading (:mod:`.reader`), adapters (the base
 :mod:`.adapter_base`, the interfaces :mod:`.adapter_cs` and :mod:`.adapter_me`, the FMI versions
 :mod:`.adapter_fmi2` and :mod:`.adapter_fmi3`, their combinations in :mod:`.adapter`), the ME integrator (:mod:`.events`), blocks (:mod:`.blocks`, :mod:`.native`),
-the prepared run (:mod:`.plan`, :mod:`.results`), the couplings and the run loop
-(:mod:`.stage`, :mod:`.runner`), the system (:mod:`.system`), the robot's master
+the prepared run (:mod:`.plan` with the algebraic-loop solvers of :mod:`.algebraic` and :mod:`.loopjac`,
+:mod:`.results`), the couplings, parallel stepping and the run loop (:mod:`.stage`,
+:mod:`.parallel`, :mod:`.runner`), the system (:mod:`.system`), the robot's master
 (:mod:`.master`), system files (:mod:`.systemspec`, :mod:`.ssp`, :mod:`.systemfile`) and the
 benchmark.  The export side: units and the model spec (:mod:`.units`, :mod:`.spec`), the
 specs of any ODE and of the robot (:mod:`.ode`, :mod:`.robot`), the model description and

@@ -1,7 +1,8 @@
 """The prepared plan of a system run: value copies, feedthrough order, exchange calls.
 
 A run is prepared once — every block's buffers, the connection copies (array slices, merged
-where they continue each other), the evaluation order of the direct-feedthrough blocks and
+where they continue each other), the evaluation order of the direct-feedthrough blocks, the
+Newton solvers of algebraic loops (:mod:`.algebraic`, each loop one unit of that order) and
 the record arrays — so that a communication step of :mod:`.runner` (and every stage of the
 ``"stage"`` coupling, :mod:`.stage`) is a fixed list of argument-free foreign calls and
 array copies.  The plan reads a system's ``blocks``, ``connections`` and ``options``
@@ -16,8 +17,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .algebraic import AlgebraicLoop, LoopSolver, find_loops, unit_order
 from .blocks import Block, _noop2
-from .native import SignalBlock
+from .loopjac import chain_jacobian
+from .native import NativeBlock, SignalBlock
 
 __all__ = ["RunPlan", "SystemParts", "feedthrough_order", "pull_send"]
 
@@ -111,6 +114,8 @@ class RunPlan:
         self.options = dict(system.options.__dict__)
         #: "compiled" (the C loop of :mod:`.cloop`) or "python (why)", set by the run loop
         self.loop_kind = "python"
+        #: threads stepping the FMUs (set by the run loop: the option, cut to the FMUs)
+        self.threads = 1
 
     def step_at(self, k: int) -> float:
         """Length of communication step *k* [s].
@@ -133,28 +138,107 @@ class RunPlan:
         for b in self.blocks:
             b.prepare(self.t0, t_end, self.h, self.grid, self.options)
         self.copies = self._copies()
-        ft, self.passes = feedthrough_order(self.blocks, self.system.connections)
+        conns = self.system.connections
+        solve = self.options.get("algebraic_loops", "refuse") == "solve"
+        #: the algebraic loops solved at each communication point (empty: none, or refused)
+        self.loops: list[AlgebraicLoop] = find_loops(self.blocks, conns) if solve else []
+        self.solvers: list[LoopSolver] = [self._solver(lp) for lp in self.loops]
+        if self.loops:
+            self.units, self.passes = unit_order(self.blocks, conns, self.loops)
+            by_name = self.system.blocks
+            ft = [by_name[n] for u in self.units for n in _unit_names(u)]
+        else:
+            ft, self.passes = feedthrough_order(self.blocks, conns)
+            self.units = list(ft)
         self.ft_blocks = ft
         self.other = [b for b in self.blocks if b not in ft]
+        self.late = self._late_inputs()
+
+    def _late_inputs(self) -> list[tuple[Block, list[Any]]]:
+        """Feedthrough blocks with inputs whose source is evaluated at or after them.
+
+        Such an input has no direct feedthrough (else the order would put its source first),
+        but the block still steps with it: after every unit is evaluated it is copied and
+        sent again (a native block re-evaluated). Inside a loop its own final pass does it.
+        """
+        unit_of = {n: i for i, u in enumerate(self.units) for n in _unit_names(u)}
+        out = []
+        for b in self.ft_blocks:
+            conns = []
+            for c in self.system.connections:
+                si, ti = c.source.split(".", 1)[0], c.target.split(".", 1)[0]
+                if ti != b.name or si not in unit_of or unit_of[si] < unit_of[ti]:
+                    continue
+                if si != ti and unit_of[si] == unit_of[ti]:
+                    continue  # both in one loop: its final pass
+                conns.append(c)
+            if conns:
+                out.append((b, conns))
+        return out
+
+    def _solver(self, loop: AlgebraicLoop) -> LoopSolver:
+        """The Newton solver of *loop*: its blocks in order without the torn connections."""
+        torn = set(loop.torn)
+        by_name = self.system.blocks
+        rest = [c for c in self.system.connections if c not in torn]
+        order, passes = feedthrough_order([by_name[n] for n in loop.blocks], rest)
+        position = {b.name: i for i, b in enumerate(order)}
+        steps, final = [], False
+        for b in order:
+            into = [c for c in rest if c.target.split(".", 1)[0] == b.name]
+            final = final or any(
+                position.get(c.source.split(".", 1)[0], -1) >= position[b.name] for c in into
+            )
+            steps.append((_merge([self.connection_copy(c) for c in into]), b.send(), b.refresh()))
+        specs = []
+        for c in loop.torn:
+            (si, sv), (ti, tv) = c.source.split(".", 1), c.target.split(".", 1)
+            specs.append((*by_name[ti].input_array(tv), *by_name[si].output_array(sv)))
+        solver = LoopSolver(
+            loop,
+            steps * passes,
+            specs,
+            float(self.options.get("loop_tolerance", 1e-10)),
+            int(self.options.get("loop_iterations", 50)),
+            final_pass=final,
+        )
+        if passes == 1:  # the chain rule needs a dependency order
+            solver.chain = chain_jacobian(order, rest, loop.torn, solver.slices, by_name)
+            solver.jacobian_kind = "finite differences" if solver.chain is None else "directional derivatives"
+        return solver
 
     def _copies(self) -> dict[str, list[Callable[[int], None]]]:
         """Per target block: functions ``f(k)`` copying source outputs into its inputs."""
         out: dict[str, list[Callable[[int], None]]] = {b.name: [] for b in self.blocks}
         for c in self.system.connections:
-            si, sv = c.source.split(".", 1)
-            ti, tv = c.target.split(".", 1)
-            src, dst = self.system.blocks[si], self.system.blocks[ti]
-            d_arr, d_sl = dst.input_array(tv)
-            if isinstance(src, SignalBlock) and self.options.get("coupling") != "stage":
-                table, col = src.table, src.output_names.index(sv)
-                out[ti].append(_table_copy(d_arr, d_sl, table, col))
-            else:
-                s_arr, s_sl = src.output_array(sv)
-                out[ti].append(_copy(d_arr, d_sl, s_arr, s_sl))
+            out[c.target.split(".", 1)[0]].append(self.connection_copy(c))
         return {k: _merge(v) for k, v in out.items()}
 
+    def connection_copy(self, c: Any) -> Callable[[int], None]:
+        """``copy(k)`` of one connection (a signal's table row, or the source's output array).
+
+        Parameters
+        ----------
+        c : Connection
+            A connection of the system (after :meth:`prepare` bound the buffers).
+
+        Returns
+        -------
+        callable
+            ``copy(k)`` at communication point k (its ``spec`` names the arrays).
+        """
+        si, sv = c.source.split(".", 1)
+        ti, tv = c.target.split(".", 1)
+        src, dst = self.system.blocks[si], self.system.blocks[ti]
+        d_arr, d_sl = dst.input_array(tv)
+        if isinstance(src, SignalBlock) and self.options.get("coupling") != "stage":
+            return _table_copy(d_arr, d_sl, src.table, src.output_names.index(sv))
+        s_arr, s_sl = src.output_array(sv)
+        return _copy(d_arr, d_sl, s_arr, s_sl)
+
     def exchange_calls(self) -> list[Callable[[int, float], None]]:
-        """Feedthrough blocks in order (copy, send, refresh), then the others (copy, send).
+        """Feedthrough blocks in order (copy, send, refresh; a loop: its Newton solve), their late
+        inputs (:meth:`_late_inputs`), then the others (copy, send).
 
         Returns
         -------
@@ -162,9 +246,16 @@ class RunPlan:
             ``call(k, t)`` per block, to run in this order at each communication point.
         """
         calls: list[Callable[[int, float], None]] = []
+        solvers = {id(s.loop): s for s in self.solvers}
         for _ in range(self.passes):
-            for b in self.ft_blocks:
-                calls.append(_fused(self.copies[b.name], b.send(), b.refresh()))
+            for u in self.units:
+                if isinstance(u, AlgebraicLoop):
+                    calls.append(solvers[id(u)])
+                else:
+                    calls.append(_fused(self.copies[u.name], u.send(), u.refresh()))
+        for b, conns in self.late:
+            refresh = b.refresh() if isinstance(b, NativeBlock) else None
+            calls.append(_fused(_merge([self.connection_copy(c) for c in conns]), b.send(), refresh))
         for b in self.other:
             if self.copies[b.name]:
                 calls.append(_fused(self.copies[b.name], b.send(), None))
@@ -186,6 +277,10 @@ class RunPlan:
                 if view.size:
                     recs.append((key, view, np.empty((self.n + 1, view.size), dtype=view.dtype)))
         return recs
+
+
+def _unit_names(unit: Block | AlgebraicLoop) -> tuple[str, ...]:
+    return unit.blocks if isinstance(unit, AlgebraicLoop) else (unit.name,)
 
 
 def _copy(d_arr: np.ndarray, d_sl: slice, s_arr: np.ndarray, s_sl: slice) -> Callable[[int], None]:

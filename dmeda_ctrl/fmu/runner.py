@@ -22,6 +22,7 @@ from .blocks import Block, FMUBlock
 from .cloop import CompiledLoop, compiled_loop
 from .events import MEIntegrator
 from .native import NativeBlock, SignalBlock
+from .parallel import ParallelStepper, sources_of
 from .plan import RunPlan, SystemParts, pull_send
 from .results import SystemResult, check_finite, wall_check
 from .stage import StagePart
@@ -103,6 +104,7 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
     short_k, hk = plan.short_k, h
     timeout = plan.system.options.timeout
     floats = {key: arr for key, _, arr in recs if arr.dtype.kind == "f"}
+    stepper = _stepper(plan, seq, pre, advance, gs)
     loop, why = compiled_loop(plan, recs, seq, [gs or b.name not in ft for b in seq], gs)
     plan.loop_kind = "compiled" if loop is not None else f"python ({why})"
     if loop is not None:
@@ -119,7 +121,9 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
             for view, arr in rec_pairs:
                 arr[k] = view
             last = k
-            if gs:
+            if stepper is not None:
+                stepper.step(k, t, hk)
+            elif gs:
                 for i, (p, a) in enumerate(zip(pre, advance)):  # noqa: B007 - i read on FMUStop
                     p(k, t)
                     a(k, t, hk)
@@ -136,11 +140,44 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
             arr[n] = view
     except FMUStop as stop:
         if last == k and k < n:
-            last = _finish_step(plan, exchange, rec_pairs, pre, advance, k, i, stop)
+            rest = stepper.finish if stepper is not None else _rest(pre, advance, i)
+            last = _finish_step(plan, exchange, rec_pairs, rest, k, stop)
         check_finite(plan.grid, floats, last)
         return last, _stop(stop), time.perf_counter() - started
+    finally:
+        if stepper is not None:
+            stepper.close()
     check_finite(plan.grid, floats, n)
     return n, None, time.perf_counter() - started
+
+
+def _stepper(
+    plan: RunPlan, seq: list[Block], pre: list[Any], advance: list[Any], gs: bool
+) -> ParallelStepper | None:
+    """The thread pool of ``threads > 1`` (None when no two CS FMUs can step together)."""
+    plan.threads = 1
+    if plan.system.options.threads == 1:
+        return None
+    names = [b.name for b in seq]
+    cs = [isinstance(b, FMUBlock) and b.interface == "CS" for b in seq]
+    sources = sources_of(plan.system.connections)
+    stepper = ParallelStepper(names, pre, advance, sources, gs, plan.system.options.threads, threaded=cs)
+    if stepper.threads == 1:
+        stepper.close()
+        return None
+    plan.threads = stepper.threads
+    return stepper
+
+
+def _rest(pre: list[Any], advance: list[Any], i: int) -> Callable[[int, float, float], None]:
+    """Advance the blocks after the *i*-th (the one that stopped) of the sequence."""
+
+    def rest(k: int, t: float, h: float) -> None:
+        for p, a in list(zip(pre, advance))[i + 1 :]:
+            p(k, t)
+            a(k, t, h)
+
+    return rest
 
 
 def _loop_compiled(
@@ -162,7 +199,7 @@ def _loop_compiled(
             check_finite(plan.grid, floats, 0)
     except FMUStop as stop:
         k = int(loop.fail_k.value)
-        last = _finish_step(plan, exchange, rec_pairs, pre, advance, k, loop.fail_block, stop)
+        last = _finish_step(plan, exchange, rec_pairs, _rest(pre, advance, loop.fail_block), k, stop)
         check_finite(plan.grid, floats, last)
         return last, _stop(stop), time.perf_counter() - started
     return n, None, time.perf_counter() - started
@@ -177,21 +214,17 @@ def _finish_step(
     plan: RunPlan,
     exchange: list[Any],
     rec_pairs: list[Any],
-    pre: list[Any],
-    advance: list[Any],
+    rest: Callable[[int, float, float], None],
     k: int,
-    i: int,
     stop: FMUStop,
 ) -> int:
-    """An FMU stopped exactly at t_{k+1}: advance the other blocks, record t_{k+1} if all agree."""
+    """An FMU stopped exactly at t_{k+1}: advance the other blocks (*rest*), record t_{k+1} if all agree."""
     t, h = plan.t0 + k * plan.h, plan.step_at(k)
     # "exactly": equal to t_{k+1} up to the rounding of t0 + k·h and of the FMU's own clock
     if abs(stop.t - (t + h)) > 1e-9 * max(1.0, abs(t + h)):
         return k
     try:
-        for p, a in list(zip(pre, advance))[i + 1 :]:
-            p(k, t)
-            a(k, t, h)
+        rest(k, t, h)
         for b in plan.blocks:
             if isinstance(b, FMUBlock):
                 b.refresh()(k + 1, t + h)
@@ -345,13 +378,30 @@ def build_result(
         "coupling": opts.coupling,
         "solver": opts.solver,
         "loop": plan.loop_kind,
+        "threads": plan.threads,
         "loop_seconds": loop_seconds,
         "wall_seconds": wall_seconds,
         "steps_per_second": steps / loop_seconds if loop_seconds > 0 and steps else None,
         "blocks": {b.name: b.summary() for b in plan.blocks},
         "connections": [str(c) for c in plan.system.connections],
     }
+    if plan.loops:
+        meta["algebraic_loops"] = _loop_meta(plan)
     return SystemResult(plan.grid[:n].copy(), outputs, states, stopped, meta)
+
+
+def _loop_meta(plan: RunPlan) -> list[dict[str, Any]]:
+    """Per algebraic loop: its cycle, blocks, tearing variables, Jacobian kind and Newton counters."""
+    return [
+        {
+            "cycle": list(s.loop.cycle),
+            "blocks": list(s.loop.blocks),
+            "tearing": list(s.loop.tearing),
+            "jacobian": s.jacobian_kind,
+            **s.stats,
+        }
+        for s in plan.solvers
+    ]
 
 
 #: Names that moved to :mod:`.plan` (importable from here for one more release).
