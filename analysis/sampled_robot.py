@@ -35,8 +35,9 @@ import numpy as np
 
 from dmeda_ctrl.config import Config, ESOGains, default_config
 from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.models.robot_loops import pose_from_errors
 
-from .error_models import _pose_from_errors, tracking_error_loop
+from .error_models import tracking_error_loop
 from .loops import _CHANNELS, ChannelLoop
 from .sampled_loop import _s_plane, _verdict, discrete_channel
 from .sampled_margins import zoh_matrices
@@ -114,7 +115,7 @@ def _controller(ctrl: Any, el: Any, outer_loop: bool, tau0: np.ndarray) -> tuple
     s = ca.SX.sym("s", ctrl.n_state)
     xp = ca.SX.sym("xp", 5 if outer_loop else 2)
     if outer_loop:
-        y = ca.vertcat(_pose_from_errors(xp[0:3], ref), xp[3:5])
+        y = ca.vertcat(pose_from_errors(xp[0:3], ref), xp[3:5])
     else:
         y = ca.vertcat(ref[0:3], xp)
     u, s_next = ctrl.ctrl_step(s, y, ref)
