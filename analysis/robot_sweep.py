@@ -111,6 +111,9 @@ class LoopSpec:
         Returns
         -------
         BatchResult
+            One run per row of *params*: its metrics (:attr:`metric_names`, NaN where it diverged),
+            divergence flag and message, and noise seed (none with :attr:`period`, whose runs are the
+            sampled ones).
         """
         loop = self.build()
         if self.period is not None:
@@ -142,6 +145,8 @@ class LoopSpec:
         Returns
         -------
         dict
+            ``controller``, ``reference`` and ``disturbance`` names; with :attr:`period` also
+            ``period`` [s], ``discretisation``, ``form`` and ``delay_samples``.
         """
         out: dict[str, Any] = {
             "controller": self.controller,
@@ -163,6 +168,8 @@ class LoopSpec:
         Returns
         -------
         DiscreteDmeDa
+            The step function, its two observers (v, ω), limits and initial state at :attr:`period`
+            (the same object for an equal spec in one process).
 
         Raises
         ------
@@ -249,6 +256,8 @@ class LoopSpec:
         Returns
         -------
         SimulationResult
+            The run's time series, tracking metrics and metadata; with :attr:`period` sampled at the
+            controller's instants, with :meth:`describe` as metadata.
 
         Raises
         ------

@@ -90,6 +90,8 @@ class SampledRobotLoop:
         Returns
         -------
         (ndarray, ndarray, ndarray)
+            ``A + B P_i C`` (n_ξ, n_ξ), ``B e_i`` (n_ξ, 1) and ``−e_iᵀ C`` (1, n_ξ): the state space
+            of ``L_i(z)`` (negative feedback), *i* indexing the cut channels.
         """
         n = self.B.shape[1]
         e = np.zeros((n, 1))
@@ -167,6 +169,8 @@ def sampled_robot_loop(
     Returns
     -------
     SampledRobotLoop
+        The cut loop's matrices at the operating point (acceleration or torque coordinates), the
+        ZOH plant, the linearised controller, the state names and the discrete controller.
 
     Raises
     ------
@@ -287,6 +291,7 @@ class SampledRobotAnalysis:
         Returns
         -------
         ChannelLoop
+            The discrete loop ``L`` of channel *name* (``dt = T``) and its margins.
         """
         for c in self.channels:
             if c.channel == name:
@@ -299,6 +304,9 @@ class SampledRobotAnalysis:
         Returns
         -------
         dict
+            JSON-ready (plain floats and lists): stability, poles (s-plane, ``None`` real part for
+            z = 0, and z-plane), the operating point, ESO gains, states, the channels' margins,
+            ``sampling`` (period [s], discretisation, Nyquist [rad/s], observer poles) and notes.
         """
         s = self.poles_s
         fin = np.isfinite(s.real)

@@ -34,10 +34,13 @@ def robot_observer_bandwidth(eso: ESOGains) -> float:
     Parameters
     ----------
     eso : ESOGains
+        The observer gains.
 
     Returns
     -------
     float
+        The observer bandwidth ω_o [rad/s]; NaN when β2 ≠ β1²/4 (not the bandwidth
+        parameterisation).
     """
     w = eso.beta1 / 2.0
     return float(w) if abs(eso.beta2 - w * w) <= 1e-12 * w * w else math.nan

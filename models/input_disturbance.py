@@ -78,6 +78,7 @@ class InputDisturbance:
         Returns
         -------
         InputDisturbance
+            The disturbance on input NAME (checked as the constructor checks it).
 
         Raises
         ------
@@ -101,6 +102,8 @@ class InputDisturbance:
         Returns
         -------
         DisturbancePart
+            The same waveform starting at t = 0 on channel 0: amplitude A, square period T, sine
+            frequency 1/T [Hz] with zero phase.
         """
         if self.kind == "sine":
             return DisturbancePart("sine", 0, self.amplitude, frequency_hz=1.0 / float(self.period or 1.0))

@@ -96,6 +96,8 @@ class LoopSimulation:
         Returns
         -------
         dict
+            Column name -> ndarray (N,): ``time`` [s] first, then :attr:`columns_names` in order
+            (the CSV's columns).
         """
         blocks = [self.states, self.outputs, self.inputs]
         if self.disturbance is not None:
@@ -109,10 +111,13 @@ class LoopSimulation:
         Parameters
         ----------
         path : path-like
+            The CSV file (replaced if it exists).
 
         Returns
         -------
         Path
+            *path*: a header row and one ``%.12g`` row per sample, renamed onto it atomically
+            (staged until the commit inside an output-files transaction).
         """
         cols = self.columns()
         with atomic_path(path) as tmp:
@@ -137,6 +142,8 @@ class LoopSimulation:
         Returns
         -------
         matplotlib.figure.Figure
+            Two rows (output against reference; the command and any disturbance), a third with the ESO's
+            estimation error of an ADRC loop; also saved to *path* when given.
         """
         from .plots import _new_figure, save_figure  # matplotlib loads only when a figure is drawn
 
@@ -174,6 +181,8 @@ class LoopSimulation:
         Returns
         -------
         dict
+            The step metrics by field name, the ``meta`` settings (but ``state_names``) and
+            ``final_state``: state name -> its value at the last sample.
         """
         final = {n: float(v) for n, v in zip(self.meta["state_names"], self.states[-1])}
         meta = {k: v for k, v in self.meta.items() if k != "state_names"}
@@ -191,6 +200,8 @@ def output_names(loop: Any) -> tuple[str, ...]:
     Returns
     -------
     tuple of str
+        One name per output: the ``output_layout``'s names when its size matches, else
+        ``y0``, ``y1`` ….
     """
     lay = getattr(loop, "output_layout", None)
     n = loop.outputs.numel_out(0)
@@ -238,6 +249,8 @@ def loop_result(
     Returns
     -------
     LoopSimulation
+        The run's signals at every sample of *times*, its step metrics for the set-point (the
+        reference at the first sample) and ``meta``: the settings, the checks' figures and *extra*.
 
     Raises
     ------

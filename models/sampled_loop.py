@@ -255,6 +255,9 @@ class PreparedSampledRun:
         Returns
         -------
         LoopSimulation
+            The run on the *dt* grid (the controller's state and command held between samples), as
+            :func:`simulate_sampled_loop` returns it: ``meta`` adds ``period``, ``discretisation``,
+            ``form``, ``delay_samples`` and ``observer_poles_max``.
 
         Raises
         ------
@@ -327,6 +330,8 @@ def prepare_sampled_loop_run(
     Returns
     -------
     PreparedSampledRun
+        Everything of the run but the parameters (the discrete controller, the K-sample run
+        Function, the held inputs, the checks' settings); its :meth:`~PreparedSampledRun.simulate` runs one parameter vector.
 
     Raises
     ------

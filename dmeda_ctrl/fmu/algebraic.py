@@ -373,6 +373,8 @@ class LoopSolver:
         Returns
         -------
         ndarray
+            Shape (n,), in the torn variables' order and units: the values the loop's sources send
+            back minus *x* (zero at a solution); the blocks are left holding this evaluation.
         """
         for (d, dsl, _, _), sl in zip(self.torn, self.slices):
             d[dsl] = x[sl]

@@ -60,6 +60,7 @@ def plot_format(path: str | os.PathLike[str], option: str = "--plot") -> str:
     Returns
     -------
     str
+        ``"png"`` or ``"svg"`` (the matplotlib format of *path*'s suffix, any case).
 
     Raises
     ------

@@ -117,6 +117,9 @@ def formatter_status() -> str:
     Returns
     -------
     str
+        ``"compiled"`` when the C formatter is in use (built once per process), else the one-line
+        reason the Python fallback writes: ``DMEDA_FMU_COMPILED_CSV=0``, no C compiler, or the
+        compiler's failure.
     """
     lib = _library()
     return lib if isinstance(lib, str) else "compiled"

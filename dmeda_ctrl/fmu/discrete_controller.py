@@ -88,6 +88,8 @@ def robot_discrete_controller(
     Returns
     -------
     DiscreteDmeDa
+        The controller at period T (step function, observers, limits) whose ``initial_state`` is
+        the closed loop's ESO start followed by a zero torque history of *delay_samples* steps.
 
     Raises
     ------

@@ -201,6 +201,10 @@ def chain_jacobian(
     Returns
     -------
     ChainJacobian or None
+        Callable giving the loop's ``dg/dx`` (n, n) by directional derivatives, n the total size
+        of *slices*; None when a block of *order* has no directional derivatives (an FMU that
+        does not provide them) or a torn connection's source is not a Real output (the caller
+        then uses finite differences).
     """
     derivs = [_derivative(b) for b in order]
     if any(d is None for d in derivs):

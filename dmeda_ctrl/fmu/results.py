@@ -154,6 +154,7 @@ def result_format(path: str | os.PathLike[str], option: str = "--csv") -> str:
     Returns
     -------
     str
+        ``"csv"``, ``"npz"`` or ``"mat"`` (the writer that *path*'s suffix selects, any case).
 
     Raises
     ------

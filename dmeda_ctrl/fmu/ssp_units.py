@@ -102,6 +102,8 @@ def fmu_unit(block: Block, var: str) -> str | None:
     Returns
     -------
     str or None
+        The unit name as the model description spells it (e.g. ``"m/s"``); None for a block
+        that is not an FMU, an unknown variable or one declared without a unit.
     """
     if not isinstance(block, FMUBlock):
         return None

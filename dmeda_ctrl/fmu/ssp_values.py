@@ -38,6 +38,7 @@ def local(tag: str) -> str:
     Returns
     -------
     str
+        The local name: *tag* after its last ``}``, unchanged without a namespace.
     """
     return tag.rsplit("}", 1)[-1]
 
@@ -48,12 +49,14 @@ def children(el: ET.Element, name: str) -> list[ET.Element]:
     Parameters
     ----------
     el : Element
+        The parent element.
     name : str
         Local name.
 
     Returns
     -------
     list of Element
+        The direct children whose local tag is *name*, in document order (empty if none).
     """
     return [c for c in el if local(c.tag) == name]
 
@@ -64,12 +67,14 @@ def child(el: ET.Element, name: str) -> ET.Element | None:
     Parameters
     ----------
     el : Element
+        The parent element.
     name : str
         Local name.
 
     Returns
     -------
     Element or None
+        The first such direct child in document order; None when *el* has none.
     """
     found = children(el, name)
     return found[0] if found else None
@@ -247,6 +252,8 @@ def resolve_source(base: Path, source: str, where: str) -> Path:
     Returns
     -------
     Path
+        The absolute, resolved path of *source* (``file:`` prefix removed) below *base*; it is
+        not checked to exist.
     """
     if "://" in source and not source.startswith("file:"):
         raise FMUInputError(f"{where}: only relative sources are supported, got {source!r}")
