@@ -222,3 +222,28 @@ def test_linear_transformations_on_connections_compose_through_a_system_connecto
     ssd.write_text(bad)
     with pytest.raises(FMUInputError, match="LinearTransformation factor and offset must be finite numbers"):
         load_system(ssd)
+
+
+def test_the_simulation_table_sets_the_loop_and_thread_options(tmp_path):
+    """``[simulation]`` takes the master options of ``--algebraic-loops``, ``--loop-tolerance``,
+    ``--loop-iterations`` and ``--threads``; their own checks apply, and a command-line value wins."""
+    from dmeda_ctrl.fmu.systemfile import load_system
+
+    _robot_fmus(tmp_path)
+    lines = ["[fmus]", 'plant = "plant.fmu"', 'ctrl = "ctrl.fmu"', "[simulation]"]
+    toml = tmp_path / "sys.toml"
+    extra = ['algebraic_loops = "refuse"', "loop_tolerance = 1e-8", "loop_iterations = 7", "threads = 2"]
+    toml.write_text("\n".join(lines + extra) + "\n")
+    system, _ = load_system(toml)
+    with system:
+        o = system.options
+        assert (o.algebraic_loops, o.loop_tolerance, o.loop_iterations, o.threads) == ("refuse", 1e-8, 7, 2)
+    system, _ = load_system(toml, threads=1)
+    with system:
+        assert system.options.threads == 1
+    toml.write_text("\n".join([*lines, "threads = 0"]) + "\n")
+    with pytest.raises(FMUInputError, match="threads"):
+        load_system(toml)
+    toml.write_text("\n".join([*lines, "thread = 2"]) + "\n")
+    with pytest.raises(FMUInputError, match="did you mean 'threads'"):
+        load_system(toml)

@@ -24,6 +24,8 @@
     duration = 10.0
     order = "jacobi"              # or "gauss-seidel" (with sequence = ["plant", "ctrl"])
     solver = "rk4"                # ME FMUs: "rk4" (me_step) or "cvode" (tolerance)
+    algebraic_loops = "solve"     # or "refuse" (loop_tolerance, loop_iterations)
+    threads = 1                   # CS FMUs of a step on N threads
 
 An SSP System Structure Description (``.ssd``, or an ``.ssp`` archive) is read by
 :mod:`.ssp` into the same description: its ``ParameterBindings`` become parameter values
@@ -64,6 +66,7 @@ __all__ = ["SystemSpec", "load_system", "read_system_file", "build_system", "loa
 _TOP = ("fmus", "blocks", "connections", "parameters", "start", "simulation")
 _SIMULATION: tuple[str, ...] = ("step", "duration", "start_time", "order", "coupling", "solver", "me_step")
 _SIMULATION += ("tolerance", "event_tolerance", "fmu_tolerance", "timeout", "sequence")
+_SIMULATION += ("algebraic_loops", "loop_tolerance", "loop_iterations", "threads")
 #: Native block kinds a system file can name.
 BLOCK_KINDS = ("dmeda-controller",)
 
