@@ -217,14 +217,12 @@ def observer_study_unavailable(ml: ModelLoop) -> str:
     -------
     str
     """
-    if ml.is_robot:
-        return "the robot's observer study is dmeda_ctrl.analysis.report's"
     if getattr(ml.loop, "eso", None) is None:
         return f"the loop of {ml.name} has no ESO"
     if ml.model is None or ml.controller is None:
         return (
-            f"{ml.name} returned a closed loop: only a model closed by ADRC here can be re-closed "
-            "with other observer bandwidths"
+            f"the loop of {ml.name} is used as given (a model file that returned a closed loop, or a "
+            "built-in loop): only a model closed by ADRC here can be re-closed with other observer bandwidths"
         )
     return ""
 

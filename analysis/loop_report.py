@@ -1,22 +1,30 @@
 """The self-contained HTML frequency-domain report of any closed loop (``dmeda report --model``).
 
 :func:`build_loop_report` runs every study on a resolved
-:class:`~dmeda_ctrl.models.entry.ModelLoop` (a built-in such as ``cartpole`` or a user's
-``FILE.py:FUNC``; the robot keeps its own report, :mod:`.report`):
+:class:`~dmeda_ctrl.models.entry.ModelLoop` (a built-in such as ``cartpole``, a user's
+``FILE.py:FUNC``, or the robot, whose report :mod:`.report` is this pipeline plus the
+robot's own sections):
 
 1. the model: states, inputs and parameters with units, defaults and bounds; the ADRC
    controller it was closed with;
 2. the operating point and the linearisation there
    (:func:`~.model_loop.analyse_model_loop`, the numbers of ``dmeda analyse loop --model``):
    poles, damping, the stability verdict and its reason, loop-at-a-time margins per
-   control input, Ms/Mt and bandwidths, with Bode, Nyquist, pole-map and S/T figures;
+   control input, Ms/Mt and bandwidths, with Bode, Nyquist, pole-map and S/T figures — of
+   the loop's own reading of its cut and of further cuts or variants of the loop when the
+   caller gives them (``cuts``: the robot's acceleration and torque coordinates, its
+   full tracking loop);
 3. the observer gain study of this loop (:func:`~.loop_observer.loop_observer_study`):
-   the ω_o sweep and the recommendation rule applied;
-4. nonlinear reference-step and disturbance-step responses against the linear prediction
-   (:func:`~.loop_response.loop_responses`).
+   the ω_o sweep and the recommendation rule applied, where the loop can be re-closed
+   (else the reason);
+4. nonlinear set-point-step and disturbance-step responses against the linear prediction
+   (:func:`~.loop_response.loop_responses`; no set-point step for a loop without a
+   reference input, such as the robot's, whose inputs are disturbances).
 
 :func:`write_loop_report` renders ``templates/loop_report.html.j2`` into one HTML file
 (figures as base64 PNG) with ``summary.json`` beside it (:func:`~.report_html.write_html_report`).
+A report with additions (the robot's) renders a template that extends that one, its
+blocks ``header``, ``loop_remarks``, ``observer`` and ``additions``.
 An unstable loop is a result: the report's first line says so, the responses are marked
 diverged (not simulated, nothing plotted), and the report is written as usual.
 """
@@ -24,19 +32,25 @@ diverged (not simulated, nothing plotted), and the report is written as usual.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.layout import Layout
 from dmeda_ctrl.models.entry import ModelLoop
 
 from . import frequency as fq
 from .loop_observer import LoopObserverStudy, loop_observer_study
-from .loop_response import DIVERGENCE_FACTOR, ResponseComparison, check_amplitudes, loop_responses
+from .loop_response import (
+    DIVERGENCE_FACTOR,
+    ResponseComparison,
+    check_amplitudes,
+    loop_responses,
+    reference_input,
+)
 from .model_loop import ModelLoopAnalysis, analyse_model_loop
 from .report_html import ReportResult, fmt, pole_text, small, write_html_report
 
@@ -71,6 +85,8 @@ class LoopReport:
         The figures by name.
     summary : dict
         ``summary.json``: every number.
+    cuts : dict of str to ModelLoopAnalysis
+        Every analysis shown by label, *analysis* first.
     """
 
     model: ModelLoop
@@ -80,6 +96,7 @@ class LoopReport:
     context: dict[str, Any]
     figures: dict[str, Figure]
     summary: dict[str, Any]
+    cuts: dict[str, ModelLoopAnalysis] = field(default_factory=dict)
 
 
 def first_line(name: str, analysis: ModelLoopAnalysis) -> str:
@@ -183,7 +200,33 @@ def _point_context(a: ModelLoopAnalysis, ml: ModelLoop) -> dict[str, Any]:
     }
 
 
-def _loop_context(a: ModelLoopAnalysis) -> dict[str, Any]:
+def _channel_rows(cuts: Mapping[str, ModelLoopAnalysis]) -> list[dict[str, Any]]:
+    rows = []
+    for label, a in cuts.items():
+        for c in a.channels:
+            d = c.to_dict()
+            rows.append(
+                {
+                    "loop": label,
+                    "channel": c.channel,
+                    "gm": fmt(c.gain_margin),
+                    "gm_db": fmt(d["gain_margin_db"], 3),
+                    "pm": fmt(d["phase_margin_deg"], 3),
+                    "wgc": fmt(d["gain_crossover_rad_s"]),
+                    "wpc": fmt(d["phase_crossover_rad_s"]),
+                    "dm": fmt(d["delay_margin_s"]),
+                    "ms": fmt(d["Ms"]),
+                    "mt": fmt(d["Mt"]),
+                    "wbs": fmt(d["sensitivity_bandwidth_rad_s"]),
+                    "wbt": fmt(d["bandwidth_rad_s"]),
+                    "rhp": d["open_loop_rhp_poles"],
+                }
+            )
+    return rows
+
+
+def _loop_context(cuts: Mapping[str, ModelLoopAnalysis]) -> dict[str, Any]:
+    a = next(iter(cuts.values()))
     cl = a.closed_loop
     names = a.linear.state_names
     modes = [
@@ -195,25 +238,6 @@ def _loop_context(a: ModelLoopAnalysis) -> dict[str, Any]:
         }
         for m in cl.modes()
     ]
-    channels = []
-    for c in a.channels:
-        d = c.to_dict()
-        channels.append(
-            {
-                "channel": c.channel,
-                "gm": fmt(c.gain_margin),
-                "gm_db": fmt(d["gain_margin_db"], 3),
-                "pm": fmt(d["phase_margin_deg"], 3),
-                "wgc": fmt(d["gain_crossover_rad_s"]),
-                "wpc": fmt(d["phase_crossover_rad_s"]),
-                "dm": fmt(d["delay_margin_s"]),
-                "ms": fmt(d["Ms"]),
-                "mt": fmt(d["Mt"]),
-                "wbs": fmt(d["sensitivity_bandwidth_rad_s"]),
-                "wbt": fmt(d["bandwidth_rad_s"]),
-                "rhp": d["open_loop_rhp_poles"],
-            }
-        )
     return {
         "verdict": cl.verdict,
         "reason": a.reason,
@@ -222,24 +246,31 @@ def _loop_context(a: ModelLoopAnalysis) -> dict[str, Any]:
         "zeta": fmt(cl.min_damping, 3),
         "n_states": len(names),
         "modes": modes,
-        "channels": channels,
-        "notes": list(a.notes),
+        "channels": _channel_rows(cuts),
+        "labelled": any(cuts),
+        "notes": list(dict.fromkeys(n for c in cuts.values() for n in c.notes)),
     }
 
 
-def _loop_figures(a: ModelLoopAnalysis, figures: dict[str, Figure]) -> None:
+def _loop_figures(cuts: Mapping[str, ModelLoopAnalysis], figures: dict[str, Figure]) -> None:
+    a = next(iter(cuts.values()))
     poles = np.asarray(a.closed_loop.eigenvalues, dtype=complex)
     scale = max(1e-3, float(np.abs(poles).max(initial=1.0)))
     w = fq.default_grid(scale * 1e-4, scale * 1e2, 1500)
-    Ls = {f"L_{c.channel}": c.L for c in a.channels}
-    margins = {f"L_{c.channel}": c.to_dict() for c in a.channels}
+    named = {
+        (f"{c.channel} ({label})" if label else c.channel): c
+        for label, cut in cuts.items()
+        for c in cut.channels
+    }
+    Ls = {f"L_{name}": c.L for name, c in named.items()}
+    margins = {f"L_{name}": c.to_dict() for name, c in named.items()}
     figures["bode"] = fq.bode_figure(
         Ls, w, title="Loop transfer functions, cut at each control input", margins=margins
     )
     figures["nyquist"] = fq.nyquist_figure(
         Ls, fq.default_grid(scale * 1e-5, scale * 1e3, 4000), title="Nyquist (zoomed on −1)"
     )
-    figures["sensitivity"] = fq.sensitivity_figure({c.channel: (c.S, c.T) for c in a.channels}, w)
+    figures["sensitivity"] = fq.sensitivity_figure({name: (c.S, c.T) for name, c in named.items()}, w)
     figures["poles"] = fq.pole_map_figure(
         {"closed loop": poles}, title="Closed-loop poles at the operating point"
     )
@@ -361,13 +392,14 @@ def build_loop_report(
     simulate: bool = True,
     step: float = 0.1,
     disturbance: float | None = None,
+    cuts: Mapping[str, ModelLoopAnalysis] | None = None,
 ) -> LoopReport:
     """Run every study of the loop report on *ml*.
 
     Parameters
     ----------
     ml : ModelLoop
-        A resolved model that is not the robot (:func:`~dmeda_ctrl.models.entry.resolve_model`).
+        A resolved model (:func:`~dmeda_ctrl.models.entry.resolve_model`), the robot's included.
     quick : bool
         The observer figure on the rule's candidates only, at most 4 000 samples per response.
     simulate : bool
@@ -375,6 +407,12 @@ def build_loop_report(
     step, disturbance : float
         Heights of the reference step and of the disturbance steps
         (:func:`~.loop_response.loop_responses`).
+    cuts : mapping of str to ModelLoopAnalysis, optional
+        The analyses shown, by label (non-empty labels name them in the tables and figures):
+        the first is the report's analysis of *ml* — its verdict, poles, operating point and
+        linearisation are the report's — the others (other cuts of the loop, variants of it)
+        are tabulated and drawn beside it and kept in ``summary["cuts"]``. Default
+        ``{"": analyse_model_loop(ml)}``.
 
     Returns
     -------
@@ -383,11 +421,10 @@ def build_loop_report(
     Raises
     ------
     AnalysisError
-        The robot (its report is :func:`~.report.write_report`), or a loop that cannot be cut.
+        A model without a loop, or a loop that cannot be cut.
     """
-    if ml.is_robot or ml.loop is None:
-        raise AnalysisError("the robot's report is dmeda_ctrl.analysis.report.write_report")
-    a = analyse_model_loop(ml)
+    cuts = dict(cuts) if cuts else {"": analyse_model_loop(ml)}
+    a = next(iter(cuts.values()))
     figures: dict[str, Figure] = {}
     model_ctx, model_summary = _model_section(ml)
     wc = getattr(ml.loop, "controller_bandwidth", None)
@@ -398,17 +435,18 @@ def build_loop_report(
         if simulate
         else ()
     )  # fmt: skip
-    _loop_figures(a, figures)
+    _loop_figures(cuts, figures)
     line = first_line(ml.name, a)
     context = {
         "first_line": line,
         "name": ml.name,
         "model": model_ctx,
         "point": _point_context(a, ml),
-        "loop": _loop_context(a),
+        "loop": _loop_context(cuts),
         "observer": _observer_context(study, figures),
         "responses": _response_context(responses, figures),
         "simulated": simulate,
+        "step_input": getattr(reference_input(ml.loop), "name", ""),
         "divergence_factor": f"{DIVERGENCE_FACTOR:g}",
     }
     summary = {
@@ -420,7 +458,9 @@ def build_loop_report(
         "responses": [r.to_dict() for r in responses],
         "quick": quick,
     }
-    return LoopReport(ml, a, study, responses, context, figures, summary)
+    if len(cuts) > 1:
+        summary["cuts"] = {label: c.to_dict() for label, c in list(cuts.items())[1:]}
+    return LoopReport(ml, a, study, responses, context, figures, summary, cuts)
 
 
 def write_loop_report(
@@ -442,7 +482,7 @@ def write_loop_report(
     out_dir : path
         Output folder: new or empty, or earlier dmeda output (replaced only with *force*).
     ml : ModelLoop
-        The loop (not the robot).
+        The loop (for the robot's report with its additions see :func:`~.report.write_report`).
     quick, simulate, step, disturbance
         As :func:`build_loop_report`.
     png, svg : bool

@@ -3,15 +3,18 @@
 :func:`loop_responses` runs, from the operating point of a
 :class:`~dmeda_ctrl.models.entry.ModelLoop`,
 
-* a **reference step**: the loop's first input (the set-point ``<output>_ref`` of an ADRC
-  loop) steps by ``step`` at t = 0;
+* a **reference step**: the loop's set-point (:func:`reference_input`: its ``references``,
+  else its first input — the set-point ``<output>_ref`` of an ADRC loop) steps by ``step``
+  at t = 0; a loop whose inputs are all disturbances (``references = ()``, the robot's)
+  has no such step;
 * a **disturbance step** on each control input: the plant receives ``u_c + d`` (through
   the loop's ``cut`` Function, so any loop of the protocol works), ``d`` stepping at t = 0;
 
 each twice: the nonlinear loop (fixed-step RK4, :func:`dmeda_ctrl.models.integrators.rk4_step`)
 and the linearisation at the operating point (exact: the matrix exponential of the
 augmented system with the step held). The signals compared are the loop's ``outputs`` and
-the plant states that are not among them.
+the plant states that are not among them (the group ``plant`` of the states, else every
+state outside the group ``eso``).
 
 A run is **diverged** when its state becomes non-finite or its deviation from the
 operating point exceeds :data:`DIVERGENCE_FACTOR` times the linear prediction's largest
@@ -37,7 +40,14 @@ from dmeda_ctrl.models.integrators import rk4_step
 
 from .linearisation import LinearisationResult, linearise_function
 
-__all__ = ["ResponseComparison", "loop_responses", "response_grid", "check_amplitudes", "DIVERGENCE_FACTOR"]
+__all__ = [
+    "ResponseComparison",
+    "loop_responses",
+    "reference_input",
+    "response_grid",
+    "check_amplitudes",
+    "DIVERGENCE_FACTOR",
+]
 
 #: A run whose deviation from the operating point exceeds this many times the linear
 #: prediction's (plus one) has left every region the linearisation describes: diverged.
@@ -272,10 +282,48 @@ def _compare(
 
 
 def _plant_states(loop: Any, outputs: tuple[str, ...]) -> tuple[str, ...]:
-    """Names of the plant states (group ``plant``, else every state) that are not outputs."""
+    """Names of the plant states (group ``plant``, else every state but the ``eso`` group) that are not outputs."""
     lay = loop.states
-    plant = lay.group("plant") if "plant" in getattr(lay, "groups", {}) else lay
-    return tuple(n for n in plant.names if n not in outputs)
+    groups = getattr(lay, "groups", {})
+    if "plant" in groups:
+        names = lay.group("plant").names
+    else:
+        eso = set(lay.group("eso").names) if "eso" in groups else set()
+        names = tuple(n for n in lay.names if n not in eso)
+    return tuple(n for n in names if n not in outputs)
+
+
+def reference_input(loop: Any) -> Any:
+    """The loop's set-point input, or None when its inputs are all disturbances.
+
+    Parameters
+    ----------
+    loop : object
+        A loop of the protocol (:data:`~dmeda_ctrl.models.entry.LOOP_PROTOCOL`).
+
+    Returns
+    -------
+    Signal or None
+        The first of ``loop.references`` (a tuple of input names) when the loop names its
+        set-points; its first input when it does not (an ADRC loop's ``<output>_ref``);
+        None for ``references = ()`` (the robot's loop: its inputs are disturbances).
+
+    Raises
+    ------
+    AnalysisError
+        A reference that is not one of the loop's inputs.
+    """
+    names = getattr(loop, "references", None)
+    inputs = loop.inputs
+    if names is None:
+        return inputs.signals[0] if inputs.size else None
+    if not names:
+        return None
+    if names[0] not in inputs.names:
+        raise AnalysisError(
+            f"the loop's reference {names[0]!r} is not one of its inputs {list(inputs.names)}"
+        )
+    return inputs.signals[inputs.index(names[0])]
 
 
 def _disturbance_matrix(ml: ModelLoop, disturbed: ca.Function) -> np.ndarray:
@@ -284,6 +332,26 @@ def _disturbance_matrix(ml: ModelLoop, disturbed: ca.Function) -> np.ndarray:
     n = disturbed.numel_in(2)
     point = {"x": x0, "u": u0, "d": np.zeros(n), "p": p0}
     return np.asarray(linearise_function(disturbed, point, states="x", inputs=("d",)).B, dtype=float)
+
+
+def _step_response(
+    ml: ModelLoop,
+    lin: LinearisationResult,
+    ref: str,
+    title: str,
+    step: float,
+    run: tuple[ca.Function, int, float, int],
+) -> ResponseComparison:
+    """The step of the set-point *ref* of *ml* by *step*, nonlinear and linear (*run*: rate, nd, dt, steps)."""
+    name = "step"
+    rate, nd, dt, steps = run
+    du = np.zeros(ml.loop.inputs.size)
+    du[ml.loop.inputs.index(ref)] = step
+    dx = _linear_run(np.asarray(lin.A, dtype=float), np.asarray(lin.B, dtype=float) @ du, dt, steps)
+    states, bad = _nonlinear_run(ml, rate, _point(ml)[1] + du, np.zeros(nd), dt, steps)
+    if bad:
+        return ResponseComparison(name, title, float(step), "diverged", bad)
+    return _compare(ml, lin, name, title, float(step), (du, states, dx), (dt, steps))
 
 
 def loop_responses(
@@ -301,17 +369,17 @@ def loop_responses(
     Parameters
     ----------
     ml : ModelLoop
-        The loop at its operating point (not the robot).
+        The loop at its operating point (the robot's included: no reference step).
     lin : LinearisationResult
         Its linearisation (:func:`~.model_loop.loop_linearisation`).
     verdict : str
         Its stability verdict: an ``"unstable"`` loop is not simulated.
     step : float
-        Height of the reference step (unit of the loop's first input).
+        Height of the reference step (unit of the loop's set-point, :func:`reference_input`).
     disturbance : float, optional
         Height of the disturbance steps (unit of the control input); default: the largest
         control-input deviation of the linear step response (the effort the step needs), or
-        ``step`` without such an output.
+        ``step`` without such an output or without a reference step.
     quick : bool
         At most 4 000 samples per run (else 20 000).
     reason : str
@@ -320,18 +388,24 @@ def loop_responses(
     Returns
     -------
     tuple of ResponseComparison
-        The step first, then one disturbance per control input.
+        The step first (a loop with a set-point, :func:`reference_input`), then one
+        disturbance per control input.
+
+    Raises
+    ------
+    AnalysisError
+        A model without a loop, or a bad amplitude.
     """
-    if ml.is_robot or ml.loop is None:
-        raise AnalysisError("the robot's responses are dmeda track's")
+    if ml.loop is None:
+        raise AnalysisError(f"{ml.name}: no closed loop to simulate")
     check_amplitudes(step, disturbance)
     u0 = _point(ml)[1]
     loop = ml.loop
     inputs = list(ml.control_inputs)
-    ref = loop.inputs.signals[0]
-    items: list[tuple[str, str, float | None, int | None]] = [
-        ("step", f"step of {ref.name} by {step:g} {ref.unit}".rstrip(), float(step), None)
-    ]
+    ref = reference_input(loop)
+    items: list[tuple[str, str, float | None, int | None]] = []
+    if ref is not None:
+        items.append(("step", f"step of {ref.name} by {step:g} {ref.unit}".rstrip(), float(step), None))
     items += [(f"disturbance {n}", n, None, i) for i, n in enumerate(inputs)]
     if verdict == "unstable":
         why = f"not simulated: the linearised loop is unstable ({reason or 'a pole in the right half plane'})"
@@ -344,24 +418,16 @@ def loop_responses(
     check_limit("samples", (steps + 1) * loop.states.size, f"the responses of {ml.name} ({steps} steps)")
     disturbed = _disturbed(loop)
     rate = _rate(disturbed)
-    A, B = np.asarray(lin.A, dtype=float), np.asarray(lin.B, dtype=float)
+    A = np.asarray(lin.A, dtype=float)
     Bd = _disturbance_matrix(ml, disturbed)
     nd = Bd.shape[1]
-    out = []
-    du = np.zeros(loop.inputs.size)
-    du[0] = step
-    dx = _linear_run(A, B @ du, dt, steps)
-    states, bad = _nonlinear_run(ml, rate, u0 + du, np.zeros(nd), dt, steps)
-    first = items[0]
-    out.append(
-        ResponseComparison(first[0], first[1], float(step), "diverged", bad)
-        if bad
-        else _compare(ml, lin, first[0], first[1], float(step), (du, states, dx), (dt, steps))
-    )
+    out: list[ResponseComparison] = []
+    if ref is not None:
+        out.append(_step_response(ml, lin, ref.name, items[0][1], float(step), (rate, nd, dt, steps)))
     if disturbance is None:
-        effort = max((out[0].peak_deviation.get(n, 0.0) for n in inputs), default=0.0)
+        effort = max((out[0].peak_deviation.get(n, 0.0) for n in inputs), default=0.0) if out else 0.0
         disturbance = effort if effort > 0 and math.isfinite(effort) else float(step)
-    for name, channel, _, i in items[1:]:
+    for name, channel, _, i in items[len(out) :]:
         d = np.zeros(nd)
         d[i] = disturbance
         title = f"disturbance step of {disturbance:.4g} on {channel}"

@@ -1,11 +1,20 @@
 """The self-contained HTML analysis report (``dmeda report``) and the demo's analysis stage.
 
-:func:`build_report_data` runs every study on one configuration — kinematic error model,
-full tracking loop (small-signal), velocity loops broken at the plant input (margins,
-S, T), the ESO gain study (linear sweep plus nonlinear square-wave simulations, the
-paper's and the recommended gains side by side) — and :func:`write_report` renders it
-with the jinja2 template ``templates/report.html.j2`` into one HTML file whose plots are
-embedded as base64 PNG (no external files needed), written atomically.
+The robot's report is the report of every loop (:func:`~.loop_report.build_loop_report`)
+run on the robot's loop (:func:`~dmeda_ctrl.models.entry.robot_model_loop`: the velocity
+loops about the straight line, pose frozen) — the model summary, the operating point, the
+poles, the margins per loop with Bode/Nyquist/pole-map/S-T figures, the nonlinear
+disturbance responses against the linear prediction, ``summary.json`` — its analysis being
+the robot's reading of the cut (:func:`~.loops.robot_loop_analysis`: the control
+accelerations) with the torque cut and the full tracking loop shown beside it.  The
+robot's sections are additions to it (:func:`build_report_data`): the headline (the
+tracking loop's verdict, the velocity-loop margins), why the paper's ESO gains estimate
+slowly, the kinematic loop, the full tracking loop with the paper's and the recommended
+ESO and its frozen circle, the robot's observer gain study (linear sweep, nonlinear
+square-wave simulations, the recommendation rule) in place of the common one (which needs
+a model closed by ADRC here), and the configuration.  :func:`write_report` renders it with
+``templates/report.html.j2`` (an extension of the common ``loop_report.html.j2``) into one
+HTML file whose plots are embedded as base64 PNG, written atomically.
 """
 
 from __future__ import annotations
@@ -20,10 +29,13 @@ from matplotlib.figure import Figure
 
 from dmeda_ctrl.config import RECOMMENDED_ESO_BANDWIDTH, Config, ESOGains, config_to_dict, default_config
 from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.models.entry import ModelLoop, robot_model_loop
 
 from . import frequency as fq
 from .error_models import kinematic_error_model, straight_line_kinematic_poles, tracking_error_model
-from .loops import loop_analysis
+from .loop_report import build_loop_report
+from .loop_response import check_amplitudes
+from .loops import LoopAnalysis, loop_analysis, robot_loop_analysis
 from .observer import (
     recommend_bandwidth,
 )
@@ -33,7 +45,15 @@ from .report_html import pole_text as _pole_text
 from .report_observer import observer_section
 from .stability import stability
 
-__all__ = ["ReportData", "ReportResult", "build_report_data", "write_report", "eso_choice"]
+__all__ = [
+    "ReportData",
+    "ReportResult",
+    "build_report_data",
+    "write_report",
+    "eso_choice",
+    "robot_cuts",
+    "CUT_LABELS",
+]
 
 
 def eso_choice(choice: str | ESOGains, config: Config | None = None) -> ESOGains:
@@ -69,59 +89,47 @@ def eso_choice(choice: str | ESOGains, config: Config | None = None) -> ESOGains
     raise AnalysisError(f"eso must be 'paper', 'recommended' or 'config', got {choice!r}")
 
 
-def _loop_section(data: ReportData, config: Config, analysed: ESOGains, other: ESOGains) -> None:
-    la = loop_analysis(config, eso=analysed)
-    lo = loop_analysis(config, eso=analysed, outer_loop=True)
-    lt = loop_analysis(config, eso=analysed, coordinates="torque")
-    rows = []
-    for tag, res in (
-        ("velocity loop, cut at control acceleration", la),
-        ("velocity loop, cut at wheel torque", lt),
-        ("full tracking loop (kinematic loop closed), cut at control acceleration", lo),
-    ):
-        for c in res.channels:
-            d = c.to_dict()
-            rows.append(
-                {
-                    "loop": tag,
-                    "channel": c.channel,
-                    "gm": _fmt(c.gain_margin),
-                    "gm_db": _fmt(d["gain_margin_db"], 3),
-                    "pm": _fmt(d["phase_margin_deg"], 3),
-                    "wgc": _fmt(d["gain_crossover_rad_s"]),
-                    "dm": _fmt(d["delay_margin_s"] * 1e3, 3),
-                    "ms": _fmt(d["Ms"]),
-                    "mt": _fmt(d["Mt"]),
-                    "wbs": _fmt(d["sensitivity_bandwidth_rad_s"]),
-                    "wbt": _fmt(d["bandwidth_rad_s"]),
-                    "rhp": d["open_loop_rhp_poles"],
-                }
-            )
-    data.context["loop_rows"] = rows
-    data.context["loop_notes"] = list(la.notes)
-    data.summary["loops"] = {
-        "velocity_acceleration": la.to_dict(),
-        "velocity_torque": lt.to_dict(),
-        "tracking_acceleration": lo.to_dict(),
+#: The cuts of the robot's loop the report shows (labels of the tables and figures).
+CUT_LABELS = {
+    "velocity_acceleration": "velocity, acceleration cut",
+    "velocity_torque": "velocity, torque cut",
+    "tracking_acceleration": "full loop, acceleration cut",
+}
+
+
+def robot_cuts(ml: ModelLoop) -> dict[str, LoopAnalysis]:
+    """The robot's readings of the cut of its loop *ml* and its full tracking loop.
+
+    Parameters
+    ----------
+    ml : ModelLoop
+        The robot's velocity loops (:func:`~dmeda_ctrl.models.entry.robot_model_loop`).
+
+    Returns
+    -------
+    dict of str to LoopAnalysis
+        ``velocity_acceleration`` (the report's analysis), ``velocity_torque`` and
+        ``tracking_acceleration`` (the kinematic loop closed, same gains).
+    """
+    loop = ml.loop
+    return {
+        "velocity_acceleration": robot_loop_analysis(ml, "acceleration"),
+        "velocity_torque": robot_loop_analysis(ml, "torque"),
+        "tracking_acceleration": loop_analysis(
+            ml.config,
+            v_ref=loop.v_ref,
+            omega_ref=loop.omega_ref,
+            heading=loop.heading,
+            eso=loop.eso,
+            outer_loop=True,
+        ),
     }
-    w = fq.default_grid(1e-2, 1e4, 1500)
-    Ls = {f"L_{c.channel} (velocity)": c.L for c in la.channels}
-    Ls.update({f"L_{c.channel} (full loop)": c.L for c in lo.channels})
-    margins = {f"L_{c.channel} (velocity)": c.to_dict() for c in la.channels}
-    margins.update({f"L_{c.channel} (full loop)": c.to_dict() for c in lo.channels})
-    data.figures["bode"] = fq.bode_figure(
-        Ls, w, title="Loop transfer functions, cut at the plant input", margins=margins
-    )
-    data.figures["nyquist"] = fq.nyquist_figure(Ls, title="Nyquist (zoomed on −1)")
-    data.figures["sensitivity"] = fq.sensitivity_figure(
-        {c.channel + " (velocity)": (c.S, c.T) for c in la.channels}
-        | {c.channel + " (full)": (c.S, c.T) for c in lo.channels},
-        w,
-    )
-    data.context["loop_verdict"] = {
-        "verdict": la.closed_loop.verdict,
-        "poles": _pole_text(la.closed_loop.eigenvalues),
-    }
+
+
+def _loop_section(data: ReportData, cuts: dict[str, LoopAnalysis]) -> None:
+    """The robot's numbers of the cuts (``summary["loops"]``) and the friction note."""
+    data.context["loop_notes"] = list(cuts["velocity_acceleration"].notes)
+    data.summary["loops"] = {key: res.to_dict() for key, res in cuts.items()}
 
 
 def _tracking_section(data: ReportData, config: Config, analysed: ESOGains, other: ESOGains) -> None:
@@ -195,6 +203,8 @@ def _tracking_section(data: ReportData, config: Config, analysed: ESOGains, othe
     data.summary["kinematic_line_poles"] = kinematic_error_model(kg, 0.5).eigenvalues
 
 
+#: Height of the robot report's wheel-torque disturbance steps [N·m].
+_ROBOT_DISTURBANCE = 0.1
 _MARGIN_KEYS = ("gain_margin", "phase_margin_deg", "delay_margin_s", "Ms", "Mt", "bandwidth_rad_s")
 
 
@@ -240,6 +250,7 @@ def build_report_data(
     eso: str | ESOGains = "paper",
     quick: bool = False,
     simulate_square: bool = True,
+    disturbance: float | None = None,
 ) -> ReportData:
     """Run all studies of the report on one configuration.
 
@@ -253,19 +264,34 @@ def build_report_data(
     quick : bool
         Coarser sweeps and a 120 s square-wave run (a quick look, not the full resolution).
     simulate_square : bool
-        Run the nonlinear simulations (square wave, residual oscillation, noise).
+        Run the nonlinear simulations (the common disturbance responses; square wave,
+        residual oscillation, noise).
+    disturbance : float, optional
+        Height of the wheel-torque disturbance steps of the common responses [N·m]
+        (default 0.1: the robot's loop has no set-point input whose effort would set it).
 
     Returns
     -------
     ReportData
-        The template context, the figures and the key numbers.
+        The template context, the figures and the key numbers: those of the common loop
+        report (:func:`~.loop_report.build_loop_report`) with the robot's added (the robot's
+        ``stable``, ``verdict`` and ``observer`` in place of the common ones).
     """
     config = config or default_config()
     analysed = eso_choice(eso, config)
     cfg = dataclasses.replace(config, eso=analysed)
     rec = recommend_bandwidth(cfg, v_ref=0.5)
     other = rec.gains if analysed == ESOGains.paper() else ESOGains.paper()
-    data = ReportData()
+    ml = robot_model_loop(cfg, eso=analysed)
+    cuts = robot_cuts(ml)
+    common = build_loop_report(
+        ml,
+        quick=quick,
+        simulate=simulate_square,
+        disturbance=_ROBOT_DISTURBANCE if disturbance is None else disturbance,
+        cuts={CUT_LABELS[k]: res.common for k, res in cuts.items() if res.common is not None},
+    )
+    data = ReportData(dict(common.context), dict(common.figures), dict(common.summary))
     data.context["config"] = config_to_dict(cfg)
     data.context["analysed"] = {
         "beta1": _fmt(analysed.beta1),
@@ -275,7 +301,7 @@ def build_report_data(
     }
     data.context["other"] = {"beta1": _fmt(other.beta1), "beta2": _fmt(other.beta2)}
     _tracking_section(data, cfg, analysed, other)
-    _loop_section(data, cfg, analysed, other)
+    _loop_section(data, cuts)
     observer_section(data, cfg, analysed, other, quick, simulate_square, rec)
     _headline(data, analysed)
     return data
@@ -290,6 +316,7 @@ def write_report(
     simulate_square: bool = True,
     svg: bool = False,
     force: bool = False,
+    disturbance: float | None = None,
 ) -> ReportResult:
     """Write ``report.html`` (self-contained) and ``summary.json`` into the folder *out_dir*.
 
@@ -312,6 +339,8 @@ def write_report(
         Run the nonlinear square-wave simulations (the time-domain column).
     force : bool
         Replace *out_dir* if it holds earlier dmeda output.
+    disturbance : float, optional
+        Height of the wheel-torque disturbance steps [N·m] (default 0.1).
 
     Returns
     -------
@@ -322,6 +351,8 @@ def write_report(
     ------
     OutputPathError
         *out_dir* may not be written (checked before any work).
+    AnalysisError
+        A zero or non-finite *disturbance* (checked before any work).
 
     See Also
     --------
@@ -343,9 +374,10 @@ def write_report(
     True
     """
     config = config or default_config()
+    check_amplitudes(_ROBOT_DISTURBANCE, disturbance)  # before any work
 
     def build() -> tuple[dict[str, Any], dict[str, Figure], dict[str, Any]]:
-        data = build_report_data(config, eso, quick, simulate_square)
+        data = build_report_data(config, eso, quick, simulate_square, disturbance)
         return data.context, data.figures, data.summary
 
     return write_html_report(out_dir, build, "report.html.j2", quick=quick, png=png, svg=svg, force=force)

@@ -14,7 +14,10 @@ loop and its operating point.
 
   - a **closed loop** (an :class:`~.adrc.ADRCLoop` or any object with the same protocol:
     ``f(x, u, p)``, ``cut(x, u_p, u, p) -> (xdot, u_c)``, ``outputs`` Functions and
-    ``states``/``inputs``/``parameters`` Layouts) — used as it is; or
+    ``states``/``inputs``/``parameters`` Layouts; optionally ``control_inputs``, the names
+    of the cut channels, and ``references``, the inputs that are set-points — the first
+    input when absent, as for an ADRC loop; ``()`` for a loop whose inputs are all
+    disturbances, as the robot's) — used as it is; or
   - a **model** (:func:`~.model_file.model_arguments`) — closed by linear ADRC from a
     :class:`~.user_model.ControllerSpec`.
 

@@ -237,6 +237,9 @@ class RobotLoop:
         The static velocity controller.
     control_inputs : tuple of str
         The cut channels, ``("tau_r", "tau_l")``.
+    references : tuple of str
+        The loop inputs that are set-points: none (the reference is the frozen (v_r, ω_r);
+        the inputs ``u`` are disturbances), so the common responses have no set-point step.
     """
 
     f: ca.Function
@@ -257,6 +260,7 @@ class RobotLoop:
     outer_loop: bool
     controller: str = "dme-da"
     control_inputs: tuple[str, ...] = PLANT_INPUTS.names
+    references: tuple[str, ...] = ()
 
     @property
     def p0(self) -> np.ndarray:

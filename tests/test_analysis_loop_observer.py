@@ -95,6 +95,8 @@ def test_not_available_for_a_returned_loop_or_without_eso():
     assert s.to_dict() == {"available": False, "reason": s.reason}
     p = loop_observer_study(resolve_model(f"{PLANTS}:p_controlled_msd"))
     assert not p.available and "no ESO" in p.reason
+    robot = loop_observer_study(resolve_model("robot"))  # by the same rule: a loop used as given
+    assert not robot.available and "used as given" in robot.reason
 
 
 def test_criteria_are_checked():

@@ -10,7 +10,6 @@ import pytest
 
 from dmeda_ctrl.analysis.loop_report import build_loop_report, write_loop_report
 from dmeda_ctrl.analysis.model_loop import analyse_model_loop
-from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.io import dumps_json
 from dmeda_ctrl.models.entry import resolve_model
 from dmeda_ctrl.models.user_model import ControllerSpec
@@ -77,11 +76,32 @@ def test_unstable_loop_first_line_and_nothing_plotted_from_the_simulations(tmp_p
     assert res.summary["stable"] is False
 
 
-def test_no_simulation_and_the_robot(tmp_path):
+def test_no_simulation(tmp_path):
     rep = build_loop_report(_motor(), quick=True, simulate=False)
     assert rep.responses == () and not any(k.startswith("response") for k in rep.figures)
-    with pytest.raises(AnalysisError, match="robot"):
-        build_loop_report(resolve_model("robot"))
+
+
+def test_the_robot_through_the_common_report_by_its_loop_s_own_rules():
+    """The robot's loop: margins at its cut channels, no observer study (used as given), no set-point step."""
+    ml = resolve_model("robot")
+    rep = build_loop_report(ml, quick=True)
+    plain = json.loads(dumps_json(rep.summary))
+    assert plain["channels"] == json.loads(dumps_json(analyse_model_loop(ml).to_dict()))["channels"]
+    assert list(plain["channels"]) == ["tau_r", "tau_l"] and "cuts" not in rep.summary
+    assert not rep.observer.available and "used as given" in rep.observer.reason
+    assert [r.name for r in rep.responses] == ["disturbance tau_r", "disturbance tau_l"]
+    assert rep.context["step_input"] == "" and all(r.status == "ok" for r in rep.responses)
+
+
+def test_further_cuts_are_tabulated_and_kept_in_the_summary():
+    ml = _motor()
+    a = analyse_model_loop(ml)
+    rep = build_loop_report(ml, quick=True, simulate=False, cuts={"main": a, "again": a})
+    assert rep.analysis is a and list(rep.cuts) == ["main", "again"]
+    assert [r["loop"] for r in rep.context["loop"]["channels"]] == ["main", "again"]
+    assert rep.context["loop"]["labelled"] is True
+    assert rep.summary["cuts"] == {"again": a.to_dict()}
+    assert "L_V (again)" in [t.get_text() for t in rep.figures["bode"].axes[0].get_legend().get_texts()]
 
 
 def test_a_returned_loop_has_no_observer_study_and_says_why():

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from dmeda_ctrl.analysis.loop_response import loop_responses, response_grid
+from dmeda_ctrl.analysis.loop_response import loop_responses, reference_input, response_grid
 from dmeda_ctrl.analysis.model_loop import loop_linearisation
 from dmeda_ctrl.analysis.stability import stability
 from dmeda_ctrl.errors import AnalysisError
@@ -75,14 +77,44 @@ def test_unstable_loop_is_not_simulated_and_marked_diverged():
     assert "unstable" in res[0].reason and res[0].to_dict()["samples"] == 0
 
 
-def test_bad_amplitudes_and_the_robot_raise():
+def test_bad_amplitudes_raise():
     ml = _msd()
     with pytest.raises(AnalysisError, match="step amplitude"):
         _run(ml, step=0.0)
     with pytest.raises(AnalysisError, match="disturbance amplitude"):
         _run(ml, disturbance=float("nan"))
-    with pytest.raises(AnalysisError, match="robot"):
-        loop_responses(resolve_model("robot"), None, "stable")
+    with pytest.raises(AnalysisError, match="no closed loop"):
+        loop_responses(dataclasses.replace(ml, loop=None), None, "stable")
+
+
+def test_reference_input_by_the_loop_s_own_rule():
+    ml = _msd()
+    assert reference_input(ml.loop).name == ml.loop.inputs.names[0]  # an ADRC loop: its first input
+    assert reference_input(resolve_model("robot").loop) is None  # references = (): all disturbances
+    with pytest.raises(AnalysisError, match="not one of its inputs"):
+        reference_input(SimpleNamespace(references=("nope",), inputs=ml.loop.inputs))
+
+
+def test_the_robot_has_disturbance_steps_only_and_they_match_solve_ivp():
+    """The robot's loop (friction, ESO: nonlinear) with 0.1 N.m on each wheel: no set-point step; the
+    RK4 run against an independent solve_ivp (LSODA, rtol 1e-10) of its cut Function to 1e-6 of the peak."""
+    ml = resolve_model("robot")
+    res = _run(ml, disturbance=0.1)
+    assert [r.name for r in res] == ["disturbance tau_r", "disturbance tau_l"]
+    loop, r = ml.loop, res[0]
+    assert r.status == "ok" and r.output_names == ("v", "omega", "tau_r", "tau_l")
+    d = np.array([0.1, 0.0])
+
+    def rhs(t, x):
+        tau_c = np.asarray(loop.cut(x, np.zeros(2), ml.u0, ml.p0)[1]).ravel()
+        return np.asarray(loop.cut(x, tau_c + d, ml.u0, ml.p0)[0]).ravel()
+
+    idx = np.arange(0, r.t.size, 250)
+    sol = solve_ivp(rhs, (0.0, r.t[-1]), ml.x0, method="LSODA", t_eval=r.t[idx], rtol=1e-10, atol=1e-12)
+    y = np.array([np.asarray(loop.outputs(x, ml.u0, ml.p0)).ravel() for x in sol.y.T])
+    for k, name in enumerate(r.output_names):
+        assert np.abs(y[:, k] - r.nonlinear[idx, k]).max() <= 1e-6 * r.peak_deviation[name] + 1e-12, name
+    assert r.max_difference["v"] < 1e-2 * r.peak_deviation["v"]  # 0.1 N.m: the linear prediction holds
 
 
 def test_response_grid_from_the_poles():

@@ -61,8 +61,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--disturbance",
         type=finite_float,
         default=None,
-        help="a model: height of the control-input disturbance step (default: the peak control effort of the "
-        "linear step response)",
+        help="height of the control-input disturbance steps (default: the peak control effort of the linear step "
+        "response; the robot, whose loop has no set-point input: 0.1 N.m on each wheel torque)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     add_model_arguments(parser)
@@ -80,6 +80,7 @@ def _robot(args: argparse.Namespace, config: Config | None) -> int:
         svg=args.svg,
         simulate_square=not args.no_simulation,
         force=args.force,
+        disturbance=args.disturbance,
     )
     s = res.summary
     payload = {
