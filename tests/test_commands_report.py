@@ -31,6 +31,24 @@ def test_report_cli_writes_html_and_pngs(robot_report):
     assert "data:image/png;base64," in html and "Why the paper's ESO gains" in html
     assert len(list(out.glob("*.png"))) >= 6
     assert not list(out.glob("*.svg"))  # only with --svg
+    # the common report's keys too (the same as report --model prints), from the same summary
+    s = json.loads((out / "summary.json").read_text())
+    assert d["model"] == "robot" and d["first_line"] == s["first_line"] and d["reason"] == s["reason"]
+    assert d["channels"] == s["loops"]["velocity_acceleration"]["channels"] == s["channels"]
+    assert d["responses"] == {} and d["recommended_eso_bandwidth_rad_s"] == 40.0
+    assert {p.stem for p in out.glob("*.png")} >= {
+        "bode",
+        "nyquist",
+        "sensitivity",
+        "poles",
+        "observer_sweep",
+    }
+
+
+def test_report_robot_disturbance_is_checked_before_any_work(capsys, tmp_path):
+    """--disturbance is the robot's too (its loop's wheel-torque steps): a zero height exits 2, nothing written."""
+    assert main(["report", "--out", str(tmp_path / "z"), "--quick", "--disturbance", "0"]) == 2
+    assert "disturbance amplitude" in capsys.readouterr().err and not (tmp_path / "z").exists()
 
 
 def test_svg_figures_are_svg_documents():

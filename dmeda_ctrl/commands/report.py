@@ -1,20 +1,24 @@
 """``dmeda report --out DIR``: the self-contained HTML analysis report (:ref:`model-analysis`).
 
-``--model robot`` (the default) writes the robot's report (:func:`dmeda_ctrl.analysis.report.write_report`);
-another ``--model`` (:mod:`.model_options`) writes the report of that closed loop
-(:func:`dmeda_ctrl.analysis.loop_report.write_loop_report`). An unstable loop is a result:
+``--model robot`` (the default) writes the robot's report (:func:`dmeda_ctrl.analysis.report.write_report`:
+the common loop report on the robot's loop with the robot's sections added); another
+``--model`` (:mod:`.model_options`) writes the report of that closed loop
+(:func:`dmeda_ctrl.analysis.loop_report.write_loop_report`). Both print the same lines and
+JSON keys (the verdict line, the margins per cut channel, the responses), the robot its own
+besides (ESO gains, velocity-loop margins, the recommended ESO bandwidth). An unstable loop is a result:
 exit status 0, the verdict on the report's first line and in ``summary.json``.
 """
 
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ..cli import add_output_folder, emit, finite_float
 from .model_options import RobotOption, add_model_arguments, check_robot_options, model_from_args
 
 if TYPE_CHECKING:
+    from ..analysis.report_html import ReportResult
     from ..config import Config
 
 HELP = "write the self-contained HTML analysis report (stability, margins, observer gain study; any --model)"
@@ -68,10 +72,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_model_arguments(parser)
 
 
-def _robot(args: argparse.Namespace, config: Config | None) -> int:
+def _robot(args: argparse.Namespace, config: Config | None) -> ReportResult:
     from ..analysis.report import write_report
 
-    res = write_report(
+    return write_report(
         args.out,
         config=config,
         eso=args.eso,
@@ -82,29 +86,28 @@ def _robot(args: argparse.Namespace, config: Config | None) -> int:
         force=args.force,
         disturbance=args.disturbance,
     )
+
+
+def _common(res: ReportResult) -> tuple[dict[str, Any], list[str]]:
+    """What every report prints: the verdict line, the files, the margins per cut channel."""
     s = res.summary
     payload = {
         "html": str(res.html),
         "files": [str(f) for f in res.files],
         "seconds": res.seconds,
+        "model": s["model"],
+        "first_line": s["first_line"],
         "stable": s["stable"],
         "verdict": s["verdict"],
-        "eso": s["eso"],
-        "margins": s["margins"],
-        "recommended_eso_bandwidth_rad_s": s["recommendation"]["bandwidth_rad_s"],
+        "reason": s["reason"],
+        "channels": s["channels"],
+        "responses": {r["name"]: r["status"] for r in s["responses"]},
     }
-
-    def text() -> str:
-        m = s["margins"]
-        return (
-            f"wrote {res.html} ({len(res.files)} files, {res.seconds:.1f} s)\n"
-            f"closed tracking loop: {s['verdict']}; phase margins v {m['v']['phase_margin_deg']:.3g} deg, "
-            f"omega {m['omega']['phase_margin_deg']:.3g} deg; recommended ESO bandwidth "
-            f"{s['recommendation']['bandwidth_rad_s']:g} rad/s"
-        )
-
-    emit(args, payload, text)
-    return 0
+    lines = [s["first_line"], f"wrote {res.html} ({len(res.files)} files, {res.seconds:.1f} s)"]
+    for name, c in s["channels"].items():
+        gm = "inf" if c["gain_margin"] is None else f"{c['gain_margin']:.3g}"
+        lines.append(f"loop cut at {name}: phase margin {c['phase_margin_deg']:.3g} deg, gain margin {gm}")
+    return payload, lines
 
 
 def run(args: argparse.Namespace) -> int:
@@ -123,46 +126,30 @@ def run(args: argparse.Namespace) -> int:
     check_robot_options(args)
     ml = model_from_args(args)
     if ml.is_robot:
-        return _robot(args, ml.config)
-    from ..analysis.loop_report import write_loop_report
+        res = _robot(args, ml.config)
+        payload, lines = _common(res)
+        s = res.summary
+        rec = s["recommendation"]["bandwidth_rad_s"]
+        payload.update(eso=s["eso"], margins=s["margins"], recommended_eso_bandwidth_rad_s=rec)
+        lines.append(f"closed tracking loop: {s['verdict']}; recommended ESO bandwidth {rec:g} rad/s")
+    else:
+        from ..analysis.loop_report import write_loop_report
 
-    res = write_loop_report(
-        args.out,
-        ml,
-        quick=args.quick,
-        simulate=not args.no_simulation,
-        step=args.step,
-        disturbance=args.disturbance,
-        png=args.png,
-        svg=args.svg,
-        force=args.force,
-    )
-    s = res.summary
-    rec = s["observer"].get("recommended_bandwidth_rad_s")
-    payload = {
-        "html": str(res.html),
-        "files": [str(f) for f in res.files],
-        "seconds": res.seconds,
-        "model": s["model"],
-        "first_line": s["first_line"],
-        "stable": s["stable"],
-        "verdict": s["verdict"],
-        "reason": s["reason"],
-        "channels": s["channels"],
-        "recommended_observer_bandwidth_rad_s": rec,
-        "responses": {r["name"]: r["status"] for r in s["responses"]},
-    }
-
-    def text() -> str:
-        lines = [s["first_line"], f"wrote {res.html} ({len(res.files)} files, {res.seconds:.1f} s)"]
-        for name, c in s["channels"].items():
-            gm = "inf" if c["gain_margin"] is None else f"{c['gain_margin']:.3g}"
-            lines.append(
-                f"loop cut at {name}: phase margin {c['phase_margin_deg']:.3g} deg, gain margin {gm}"
-            )
+        res = write_loop_report(
+            args.out,
+            ml,
+            quick=args.quick,
+            simulate=not args.no_simulation,
+            step=args.step,
+            disturbance=args.disturbance,
+            png=args.png,
+            svg=args.svg,
+            force=args.force,
+        )
+        payload, lines = _common(res)
+        rec = res.summary["observer"].get("recommended_bandwidth_rad_s")
+        payload["recommended_observer_bandwidth_rad_s"] = rec
         if rec is not None:
             lines.append(f"recommended observer bandwidth {rec:.4g} rad/s")
-        return "\n".join(lines)
-
-    emit(args, payload, text)
+    emit(args, payload, lambda: "\n".join(lines))
     return 0
