@@ -11,12 +11,12 @@ loops          the robot's loop analysis: the common one plus its cut coordinate
 observer       ESO gain study (closed forms + python-control), recommendation
 observer_sim   time-domain side of the study (square wave, friction limit cycle, noise)
 frequency      frequency responses and the report's figures
-report         the robot's self-contained HTML report and the demo stage
+report         the robot's report: the common loop report plus the robot's sections; demo stage
 report_observer the robot report's ESO gain study section
 report_html    what the HTML reports share: formatting, rendering, the atomic writer
-loop_report    the HTML report of any closed loop (``dmeda report --model``)
+loop_report    the HTML report of any closed loop (``dmeda report``, every ``--model``)
 loop_observer  the observer gain study of any ADRC loop (ω_o sweep, recommendation rule)
-loop_response  nonlinear step and disturbance responses of any loop vs the linear prediction
+loop_response  nonlinear set-point and disturbance responses of any loop vs the linear prediction
 robustness     Monte Carlo robustness studies and worst-case search (``dmeda sweep``)
 
 The most used functions are importable from here (loaded lazily, so importing
