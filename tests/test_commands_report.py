@@ -46,9 +46,14 @@ def test_report_cli_writes_html_and_pngs(robot_report):
 
 
 def test_report_robot_disturbance_is_checked_before_any_work(capsys, tmp_path):
-    """--disturbance is the robot's too (its loop's wheel-torque steps): a zero height exits 2, nothing written."""
+    """--disturbance is the robot's too (its loop's wheel-torque steps): a zero height exits 2, nothing written;
+    --step is refused by the loop's own rule: the robot's loop has no set-point input."""
     assert main(["report", "--out", str(tmp_path / "z"), "--quick", "--disturbance", "0"]) == 2
     assert "disturbance amplitude" in capsys.readouterr().err and not (tmp_path / "z").exists()
+    assert main(["report", "--out", str(tmp_path / "z"), "--quick", "--step", "0.2"]) == 2
+    err = capsys.readouterr().err
+    assert "--step: the loop of robot has no set-point input" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "z").exists()
 
 
 def test_svg_figures_are_svg_documents():

@@ -15,6 +15,7 @@ import argparse
 from typing import TYPE_CHECKING, Any
 
 from ..cli import add_output_folder, emit, finite_float
+from ..errors import ModelError
 from .model_options import RobotOption, add_model_arguments, check_robot_options, model_from_args
 
 if TYPE_CHECKING:
@@ -58,8 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--step",
         type=finite_float,
-        default=0.1,
-        help="a model: height of the reference step of the response section (unit of the set-point; default 0.1)",
+        default=None,
+        help="height of the set-point step of the response section (unit of the set-point; default 0.1); "
+        "refused for a loop without a set-point input (the robot's: its inputs are disturbances)",
     )
     parser.add_argument(
         "--disturbance",
@@ -123,8 +125,15 @@ def run(args: argparse.Namespace) -> int:
     int
         Exit status 0 (also for an unstable loop: the report is the result).
     """
+    from ..analysis.loop_response import reference_input
+
     check_robot_options(args)
     ml = model_from_args(args)
+    if args.step is not None and ml.loop is not None and reference_input(ml.loop) is None:
+        names = ", ".join(ml.loop.inputs.names)
+        raise ModelError(
+            f"--step: the loop of {ml.name} has no set-point input (its inputs {names} are disturbances)"
+        )
     if ml.is_robot:
         res = _robot(args, ml.config)
         payload, lines = _common(res)
@@ -140,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
             ml,
             quick=args.quick,
             simulate=not args.no_simulation,
-            step=args.step,
+            step=0.1 if args.step is None else args.step,
             disturbance=args.disturbance,
             png=args.png,
             svg=args.svg,
