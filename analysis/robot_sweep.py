@@ -4,7 +4,7 @@ A study (:func:`~.robustness.robustness_study`, :func:`~.robustness.worst_case_s
 any :class:`~.robustness_tasks.LoopRecipe`; :class:`LoopSpec` is the robot's (the ``--model``
 loop's is :class:`~.model_sweep.ModelLoopSpec`): the configuration, reference, velocity
 controller, disturbance and options a worker process rebuilds the
-:class:`~dmeda_ctrl.models.closed_loop.ClosedLoop` from.  Its runs are the mapped
+:class:`~dmeda_ctrl.models.tracking_loop.ClosedLoop` from.  Its runs are the mapped
 :func:`~dmeda_ctrl.models.batch.simulate_batch`, or with a sample ``period`` the discrete
 DME-DA of ``dmeda track --period`` (:func:`~dmeda_ctrl.models.sampled_robot.sampled_robot_batch`).
 """

@@ -4,7 +4,7 @@
 loop and its operating point.
 
 * ``"robot"`` (the default) is the paper's robot: its loop is a
-  :class:`~.robot_loop.RobotLoop` (the same protocol as every other loop) about the
+  :class:`~.robot_loops.RobotLoop` (the same protocol as every other loop) about the
   straight line v_r = 0.5 m/s with the pose frozen (:func:`robot_model_loop` for another
   reference, the outer loop, other ESO gains); the :class:`ModelLoop` also carries the
   robot's :class:`~dmeda_ctrl.config.Config` (``--set`` changes the robot parameters by
@@ -87,7 +87,7 @@ class ModelLoop:
         ``"robot"``, a built-in name or ``"FILE.py:FUNC"``.
     loop : object or None
         The closed loop (:data:`LOOP_PROTOCOL`; an ADRCLoop when closed here, a
-        :class:`~.robot_loop.RobotLoop` for the robot).
+        :class:`~.robot_loops.RobotLoop` for the robot).
     model : NamedModel or None
         The open-loop plant when the loop was closed here.
     controller : ControllerSpec or None
@@ -197,7 +197,7 @@ def robot_model_loop(
     outer_loop: bool = False,
     controller: str = "dme-da",
 ) -> ModelLoop:
-    """The robot as a :class:`ModelLoop`: its :class:`~.robot_loop.RobotLoop` at the steady state.
+    """The robot as a :class:`ModelLoop`: its :class:`~.robot_loops.RobotLoop` at the steady state.
 
     Parameters
     ----------

@@ -98,7 +98,7 @@ def test_robot_summary_numbers_equal_the_functions_they_come_from(robot_data):
     from dmeda_ctrl.analysis.error_models import kinematic_error_model, tracking_error_model
     from dmeda_ctrl.analysis.loops import loop_analysis
     from dmeda_ctrl.analysis.observer import analyse_observer, recommend_bandwidth
-    from dmeda_ctrl.analysis.stability import stability
+    from dmeda_ctrl.analysis.stability_analysis import stability
 
     cfg, data = robot_data
     s = _plain(data.summary)

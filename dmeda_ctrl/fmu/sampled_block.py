@@ -13,7 +13,7 @@ so the controller samples the plant's measured state every M-th communication po
 ``t0 + kT`` and holds its torques in between (zero-order hold), as
 :func:`~dmeda_ctrl.models.sampled_robot.simulate_sampled_robot` runs it against the
 toolbox's own plant.  The reference sample ``r(t_j)`` is the closed loop's
-(:attr:`~dmeda_ctrl.models.closed_loop.ClosedLoop.reference`).
+(:attr:`~dmeda_ctrl.models.tracking_loop.ClosedLoop.reference`).
 """
 
 from __future__ import annotations
