@@ -107,6 +107,18 @@ def fd_jacobian(fun, x0, h=1e-6):
     return np.column_stack(cols)
 
 
+def line_run(n=1001, duration=10.0, offset=None):
+    """A synthetic tracking run (times, states, references): the reference on the x axis at
+    1 m/s; the robot lags/offsets by a known amount (*offset(t)*, lateral)."""
+    import numpy as np
+
+    t = np.linspace(0.0, duration, n)
+    refs = np.column_stack([t, 0 * t, 0 * t, 1 + 0 * t, 0 * t, 0 * t, 0 * t])
+    off = np.zeros_like(t) if offset is None else offset(t)
+    states = np.column_stack([t, off, 0 * t, 1 + 0 * t, 0 * t])
+    return t, states, refs
+
+
 @pytest.fixture
 def cli():
     """The :func:`run_cli` helper as a fixture."""

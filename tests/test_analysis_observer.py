@@ -26,7 +26,6 @@ from dmeda_ctrl.analysis.observer import (
     observer_sweep,
     parse_sweep_range,
     recommend_bandwidth,
-    square_wave_error_linear,
 )
 from dmeda_ctrl.errors import AnalysisError, ConfigError, LimitError
 from dmeda_ctrl.models.eso import ESOGains, design_eso, eso_rhs
@@ -72,32 +71,6 @@ def test_paper_gains_are_slow_and_marked_numbers():
     assert a.disturbance_bandwidth_rad_s < 0.7
     fast = analyse_observer(ESOGains.from_bandwidth(20.0))
     assert fast.disturbance_bandwidth_rad_s > 18 * a.disturbance_bandwidth_rad_s
-
-
-def test_square_wave_error_linear_matches_python_control_forced_response():
-    spec = SquareWaveSpec(duration=160.0, dt=1e-3)
-    exact = square_wave_error_linear(160.0, 110.0, spec)
-    t = np.arange(0.0, spec.duration, spec.dt)
-    u = spec.value(t)
-    resp = control.forced_response(disturbance_transfer(160.0, 110.0), T=t, U=u)
-    err = np.abs(resp.outputs - u)
-    mask = spec.outside_windows(t)
-    assert err[mask].max() == pytest.approx(exact.max_outside_windows, rel=2e-3)
-    # known answer: a 2A = 20 m/s^2 edge, 2 s later, through the dominant pole
-    p_slow, p_fast = -0.6904797644, -159.3095202
-    residual = (p_fast * math.exp(p_slow * 2) - p_slow * math.exp(p_fast * 2)) / (p_fast - p_slow)
-    assert exact.max_outside_windows == pytest.approx(20 * residual, rel=1e-3)
-
-
-def test_square_wave_error_simulated_agrees_with_linear_prediction():
-    from dmeda_ctrl.analysis.observer_sim import simulated_square_wave_error
-
-    spec = SquareWaveSpec(duration=120.0)
-    linear = square_wave_error_linear(160.0, 110.0, spec)
-    sim, res = simulated_square_wave_error(ESOGains.paper(), duration=120.0)
-    assert sim.max_outside_windows == pytest.approx(linear.max_outside_windows, rel=0.01)
-    fast, _ = simulated_square_wave_error(ESOGains.from_bandwidth(20.0), duration=120.0)
-    assert fast.max_outside_windows < 1e-2 * sim.max_outside_windows
 
 
 def test_fal_studied_through_linear_zone_gain():

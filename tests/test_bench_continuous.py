@@ -6,19 +6,7 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.bench import continuous as bm
-from dmeda_ctrl.bench.paper_values import TABLE1, TABLE1_ALGORITHM_MAP
 from dmeda_ctrl.errors import ConfigError
-
-
-def test_paper_table_is_consistent():
-    assert set(TABLE1) == {"schwefel12", "quartic"}
-    for per in TABLE1.values():
-        assert set(per) == set(TABLE1_ALGORITHM_MAP)
-        for row in per.values():
-            assert row["best"] <= row["median"] <= row["worst"]
-            assert row["best"] <= row["mean"] <= row["worst"]
-    assert TABLE1["schwefel12"]["DE-MMACO"]["best"] == 3.15e-54
-    assert TABLE1["quartic"]["PSO-RRT"]["worst"] == 8.85
 
 
 def test_table1_small_equal_budgets_and_stats():

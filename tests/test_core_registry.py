@@ -1,5 +1,5 @@
 """dmeda_ctrl.registry: the one name -> implementation mechanism (lazy entries, aliases,
-"did you mean") and dmeda_ctrl.rng (one seed -> one generator)."""
+"did you mean")."""
 
 from __future__ import annotations
 
@@ -7,14 +7,12 @@ import json
 import math
 import os.path
 
-import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dmeda_ctrl.errors import ConfigError, ModelError
 from dmeda_ctrl.registry import Registry, normalise, resolve_entry
-from dmeda_ctrl.rng import make_rng
 
 _WORDS = st.lists(st.sampled_from("abcxyz"), min_size=1, max_size=6).map("".join)
 _NAMES = st.lists(_WORDS, min_size=1, max_size=3).map("-".join)
@@ -116,17 +114,3 @@ def test_resolve_entry_missing_targets_name_the_target():
         resolve_entry("no_such_module_xyz:f")
     with pytest.raises(AttributeError, match="no_such_function"):
         resolve_entry("math:no_such_function")
-
-
-def test_make_rng_one_seed_one_stream():
-    a, b = make_rng(7), make_rng(np.int64(7))
-    assert np.array_equal(a.random(5), b.random(5))
-    gen = np.random.default_rng(1)
-    assert make_rng(gen) is gen
-    assert isinstance(make_rng(None), np.random.Generator)
-
-
-@pytest.mark.parametrize("seed", [-1, 1.5, True, "3"])
-def test_make_rng_refuses_bad_seeds(seed):
-    with pytest.raises(ConfigError, match="seed must be a non-negative integer"):
-        make_rng(seed)

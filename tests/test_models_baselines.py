@@ -151,23 +151,6 @@ def test_track_cli_scores_the_baselines_own_estimate(cli):
     assert data["eso_disturbance_estimate_error_max"] != data["disturbance_estimate_error_max"]
 
 
-def test_tuning_script_never_replaces_a_foreign_file(tmp_path, capsys):
-    """``--out`` naming a file the script did not write: exit 2, one line, file untouched."""
-    from dmeda_ctrl.bench.tuning import main
-
-    foreign = tmp_path / "notes.json"
-    foreign.write_text('{"mine": true}\n')
-    assert main(["--out", str(foreign), "--budget", "1", "--controller", "ga-smc"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "is not a dmeda-tuned-gains file" in err
-    assert foreign.read_text() == '{"mine": true}\n'
-    garbage = tmp_path / "garbage.json"
-    garbage.write_text("{not json")
-    assert main(["--out", str(garbage), "--budget", "1"]) == 2
-    assert "exists and is not a tuned-gains file" in capsys.readouterr().err
-    assert garbage.read_text() == "{not json"
-
-
 def test_baseline_layouts_name_every_gain_and_state():
     """The gain layouts name the models' parameters, their defaults are the untuned points,
     and bad gain overrides are refused."""

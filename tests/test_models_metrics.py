@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import line_run
 
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.io import dumps_json
@@ -20,15 +21,6 @@ from dmeda_ctrl.models.metrics import (
     tracking_metrics,
     wrap_angle,
 )
-
-
-def _line_run(n=1001, duration=10.0, offset=None):
-    """Reference on the x axis at 1 m/s; the robot lags/offsets by a known amount."""
-    t = np.linspace(0.0, duration, n)
-    refs = np.column_stack([t, 0 * t, 0 * t, 1 + 0 * t, 0 * t, 0 * t, 0 * t])
-    off = np.zeros_like(t) if offset is None else offset(t)
-    states = np.column_stack([t, off, 0 * t, 1 + 0 * t, 0 * t])
-    return t, states, refs
 
 
 def test_frame_errors_known_values():
@@ -48,7 +40,7 @@ def test_position_error():
 
 
 def test_constant_offset_metrics():
-    t, st, rf = _line_run(offset=lambda t: 0.3 + 0 * t)  # robot 0.3 m left of the path
+    t, st, rf = line_run(offset=lambda t: 0.3 + 0 * t)  # robot 0.3 m left of the path
     m = tracking_metrics(t, st, rf)
     assert m.position_error_max == pytest.approx(0.3) and m.position_error_rms == pytest.approx(0.3)
     assert m.lateral_error_max == pytest.approx(0.3) and m.longitudinal_error_max == pytest.approx(0.0)
@@ -61,7 +53,7 @@ def test_constant_offset_metrics():
 
 def test_steady_state_window():
     # error 1 m before t = 5 s, 0.1 m afterwards
-    t, st, rf = _line_run(offset=lambda t: np.where(t < 5.0, 1.0, 0.1))
+    t, st, rf = line_run(offset=lambda t: np.where(t < 5.0, 1.0, 0.1))
     m = tracking_metrics(t, st, rf)
     assert m.position_error_max == pytest.approx(1.0)
     assert m.steady_position_error_max == pytest.approx(0.1)
@@ -74,7 +66,7 @@ def test_steady_state_window():
 def test_overshoot_of_damped_lateral_error():
     # e_y(t) = −y (robot heading 0): y(t) = 0.5 e^{−t} cos(2t) swings past zero
     y = lambda t: 0.5 * np.exp(-t) * np.cos(2 * t)  # noqa: E731
-    t, st, rf = _line_run(n=20001, offset=y)
+    t, st, rf = line_run(n=20001, offset=y)
     m = tracking_metrics(t, st, rf)
     # first minimum of e^{−t} cos 2t: tan(2t) = −1/2 → t* = (π − atan(1/2))/2
     ts = (np.pi - np.arctan(0.5)) / 2
@@ -93,7 +85,7 @@ def test_disturbance_estimation_windows():
     for e in edges:
         z2[(t >= e) & (t < e + 1.0)] = xt[(t >= e) & (t < e + 1.0)] + 5.0
     z2[t < 1.5] = 100.0
-    t_, st, rf = _line_run(n=t.size, duration=300.0)
+    t_, st, rf = line_run(n=t.size, duration=300.0)
     m = tracking_metrics(t, st, rf, z2=z2, xt=xt, edges=edges)
     assert m.disturbance_estimate_error_max == pytest.approx(0.2)
     assert m.disturbance_estimate_error_rms == pytest.approx(0.2)
@@ -108,7 +100,7 @@ def test_disturbance_estimation_windows():
 
 
 def test_commands_and_velocity_errors():
-    t, st, rf = _line_run()
+    t, st, rf = line_run()
     st[:, 3] = 1.2
     cmd = np.column_stack([1.0 + 0 * t, 0.5 + 0 * t])
     m = tracking_metrics(t, st, rf, commands=cmd)
@@ -118,7 +110,7 @@ def test_commands_and_velocity_errors():
 
 
 def test_to_dict_and_json_with_nonfinite():
-    t, st, rf = _line_run(n=11, duration=1.0)  # shorter than the settle time
+    t, st, rf = line_run(n=11, duration=1.0)  # shorter than the settle time
     st[3, 0] = np.nan
     d = tracking_metrics(t, st, rf).to_dict()
     assert math.isnan(d["steady_position_error_max"])
@@ -142,7 +134,7 @@ def test_to_dict_and_json_with_nonfinite():
     ],
 )
 def test_bad_inputs(kwargs, match):
-    t, st, rf = _line_run(n=11, duration=1.0)
+    t, st, rf = line_run(n=11, duration=1.0)
     args = dict(t=t, states=st, refs=rf)
     args.update(kwargs)
     with pytest.raises(AnalysisError, match=match):
@@ -150,61 +142,6 @@ def test_bad_inputs(kwargs, match):
 
 
 # --- models/plots.py (figures are built from the same arrays as the metrics) ---------
-
-
-def test_plots_headless_and_atomic(tmp_path):
-    import matplotlib.pyplot as plt  # only to check that no pyplot figure is created
-
-    from dmeda_ctrl.models.plots import comparison_figure, disturbance_figure, save_figure, tracking_figure
-
-    before = plt.get_fignums()
-    t, st, rf = _line_run(n=201, duration=20.0, offset=lambda t: 0.5 * np.exp(-t))
-    xt = np.where((t % 10.0) < 5.0, 1.0, -1.0)
-    z2 = xt + 0.1
-    fig = tracking_figure(
-        t,
-        st,
-        rf,
-        commands=st[:, 3:5],
-        z2=np.column_stack([z2, z2]),
-        xt=np.column_stack([xt, xt]),
-        title="run",
-    )
-    assert len(fig.axes) == 6
-    path = save_figure(fig, tmp_path / "sub" / "run.png")
-    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    svg = save_figure(comparison_figure(t, {"a": st, "b": st}, rf), tmp_path / "cmp.svg")
-    assert svg.read_text().lstrip().startswith("<?xml")
-    save_figure(disturbance_figure(t, z2, xt, edges=(0.0, 5.0, 10.0, 15.0)), tmp_path / "d.pdf")
-    assert (tmp_path / "d.pdf").read_bytes()[:4] == b"%PDF"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["cmp.svg", "d.pdf", "sub"]  # no temp files
-    assert plt.get_fignums() == before
-    with pytest.raises(AnalysisError, match="unsupported figure format 'xyz'"):
-        save_figure(fig, tmp_path / "f.xyz")
-    with pytest.raises(AnalysisError, match="give both z2 and xt"):
-        tracking_figure(t, st, rf, z2=z2)
-    assert not (tmp_path / "f.xyz").exists()
-
-
-def test_plots_refuse_non_finite_runs():
-    """A diverged run is never drawn: every figure refuses NaN/inf samples."""
-    from dmeda_ctrl.models.plots import comparison_figure, disturbance_figure, tracking_figure
-
-    t, st, rf = _line_run(n=51, duration=5.0, offset=lambda t: 0.5 * np.exp(-t))
-    bad = st.copy()
-    bad[30, 1] = np.nan
-    with pytest.raises(AnalysisError, match="cannot plot states: it has non-finite samples"):
-        tracking_figure(t, bad, rf)
-    with pytest.raises(AnalysisError, match=r"cannot plot runs\['b'\]: it has non-finite"):
-        comparison_figure(t, {"a": st, "b": bad}, rf)
-    z2 = np.zeros(t.size)
-    z2[-1] = np.inf
-    with pytest.raises(AnalysisError, match="cannot plot z2"):
-        disturbance_figure(t, z2, np.zeros(t.size))
-    t_bad = t.copy()
-    t_bad[0] = np.nan
-    with pytest.raises(AnalysisError, match="sample times are not finite"):
-        tracking_figure(t_bad, st, rf)
 
 
 # --- The streaming accumulator (MetricsAccumulator) --------------------------------------

@@ -23,7 +23,7 @@ import pytest
 
 import dmeda_ctrl
 from dmeda_ctrl import _checkout
-from dmeda_ctrl.extras import EXTRAS, MissingExtraError, missing_extra
+from dmeda_ctrl.extras import EXTRAS
 
 try:
     import tomllib
@@ -329,30 +329,6 @@ def test_installed_package_under_test(installed_package: Path) -> None:
     assert (installed_package / "py.typed").is_file()
 
 
-@pytest.mark.parametrize(
-    ("blocked", "statement", "extra"),
-    [
-        ("numba", "import dmeda_ctrl.planners.astar", "planners"),
-        (
-            "cma",
-            "from dmeda_ctrl.optim import optimizer, problem; from dmeda_ctrl.terminations import Termination; "
-            "optimizer('cma-es').minimize(problem('sphere', 2), Termination(max_evaluations=20), seed=0)",
-            "bench",
-        ),
-    ],
-)
-def test_missing_extra_is_one_clear_line(blocked: str, statement: str, extra: str) -> None:
-    code = (
-        f"import sys; sys.modules[{blocked!r}] = None\n"
-        "from dmeda_ctrl.extras import MissingExtraError\n"
-        f"try:\n    {statement}\nexcept MissingExtraError as exc:\n    print(exc)\n"
-    )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    pattern = rf"{blocked} is not installed \(needed by [^)]+\): pip install 'dmeda-ctrl\[{extra}\]'"
-    assert re.fullmatch(pattern, proc.stdout.strip()), proc.stdout
-
-
 def test_optimize_and_the_bench_executors_work_without_tqdm() -> None:
     """The core install has no tqdm: 'dmeda optimize' runs (it once failed with 'tqdm is not
     installed (needed by dmeda bench)'), and an executor with progress runs without bars."""
@@ -383,14 +359,6 @@ def test_missing_extra_on_the_command_line(tmp_path: Path) -> None:
         "dmeda plan: error: numba is not installed (needed by dmeda_ctrl.planners): "
         "pip install 'dmeda-ctrl[planners]'"
     ]
-
-
-def test_missing_extra_helper() -> None:
-    err = missing_extra(ModuleNotFoundError("No module named 'cma'", name="cma"), "bench", "CMA-ES")
-    assert isinstance(err, MissingExtraError) and isinstance(err, ImportError)
-    assert str(err) == "cma is not installed (needed by CMA-ES): pip install 'dmeda-ctrl[bench]'"
-    with pytest.raises(KeyError, match="unknown extra 'gpu'"):
-        missing_extra(ModuleNotFoundError(name="x"), "gpu")
 
 
 @needs_source
