@@ -119,6 +119,14 @@ def line_run(n=1001, duration=10.0, offset=None):
     return t, states, refs
 
 
+def sorted_poles(p):
+    """*p* as complex numbers sorted by real part, then imaginary part (to compare pole sets)."""
+    import numpy as np
+
+    p = np.asarray(p, dtype=complex)
+    return p[np.lexsort((p.imag, p.real))]
+
+
 @pytest.fixture
 def cli():
     """The :func:`run_cli` helper as a fixture."""

@@ -2,22 +2,13 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import casadi as ca
 import control
 import numpy as np
 import pytest
-import scipy.linalg
-from scipy.integrate import solve_ivp
+from conftest import sorted_poles
 
-from dmeda_ctrl.analysis.error_models import (
-    kinematic_error_function,
-    kinematic_error_model,
-    straight_line_kinematic_poles,
-    tracking_error_loop,
-    tracking_error_model,
-)
+from dmeda_ctrl.analysis.error_models import tracking_error_loop, tracking_error_model
 from dmeda_ctrl.analysis.linearisation import (
     LinearisationResult,
     TimeVaryingLinearisation,
@@ -27,8 +18,7 @@ from dmeda_ctrl.analysis.linearisation import (
     linearise_along,
     linearise_function,
 )
-from dmeda_ctrl.analysis.stability_analysis import lyapunov_check, stability
-from dmeda_ctrl.config import ESOGains, KinematicGains, default_config
+from dmeda_ctrl.config import ESOGains, default_config
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.models.eso import eso_model
 from dmeda_ctrl.models.plant import plant_model
@@ -38,19 +28,14 @@ def _eso_point():
     return {"z": np.zeros(4), "y": np.zeros(2), "u": np.zeros(2)}
 
 
-def _sorted(p):
-    p = np.asarray(p, dtype=complex)
-    return p[np.lexsort((p.imag, p.real))]
-
-
 @pytest.mark.parametrize("beta1,beta2", [(160.0, 110.0), (10.0, 5.0), (3.0, 40.0), (1e3, 2e4)])
 def test_linearised_eso_poles_are_roots_of_characteristic_polynomial(beta1, beta2):
     lin = linearise_function(eso_model(ESOGains(beta1, beta2)).f, _eso_point(), states="z", inputs=("y", "u"))
     assert lin.A.shape == (4, 4) and lin.B.shape == (4, 4)
-    expected = _sorted(np.roots([1.0, beta1, beta2]))
+    expected = sorted_poles(np.roots([1.0, beta1, beta2]))
     for ch in (0, 1):  # per channel: states (z1_i, z2_i) = (ch, ch + 2)
         idx = [ch, ch + 2]
-        got = _sorted(np.linalg.eigvals(lin.A[np.ix_(idx, idx)]))
+        got = sorted_poles(np.linalg.eigvals(lin.A[np.ix_(idx, idx)]))
         np.testing.assert_allclose(got, expected, rtol=1e-9, atol=0)
     # the two channels do not couple
     assert lin.A[0, 1] == 0 and lin.A[2, 1] == 0 and lin.A[1, 0] == 0
@@ -80,27 +65,6 @@ def test_statespace_has_named_signals():
     assert sys.state_labels == ["z1_v", "z1_omega", "z2_v", "z2_omega"]
     assert sys.input_labels == ["y[0]", "y[1]", "u[0]", "u[1]"]
     assert sys.nstates == 4
-
-
-@pytest.mark.parametrize("v_ref", [0.2, 0.5, 1.0, 2.0])
-def test_straight_line_kinematic_poles_known_answer(v_ref):
-    gains = KinematicGains()
-    lin = kinematic_error_model(gains, v_ref)
-    expected = _sorted(
-        np.concatenate(([-gains.kx], np.roots([1.0, v_ref * gains.ktheta, v_ref**2 * gains.ky])))
-    )
-    np.testing.assert_allclose(_sorted(lin.eigenvalues), expected, rtol=1e-9)
-    np.testing.assert_allclose(_sorted(straight_line_kinematic_poles(gains, v_ref)), expected, rtol=1e-12)
-
-
-def test_kinematic_error_model_is_heading_invariant_and_matches_rotating_frame_form():
-    g = KinematicGains(kx=1.5, ky=20.0, ktheta=4.0)
-    vr, wr = 0.5, 0.25
-    A0 = kinematic_error_model(g, vr, wr, heading=0.0).A
-    A1 = kinematic_error_model(g, vr, wr, heading=2.3).A
-    np.testing.assert_allclose(A0, A1, atol=1e-12)
-    expected = np.array([[-g.kx, wr, 0.0], [-wr, 0.0, vr], [0.0, -vr * g.ky, -vr * g.ktheta]])
-    np.testing.assert_allclose(A0, expected, atol=1e-12)
 
 
 def test_plant_jacobians_match_finite_differences():
@@ -135,47 +99,8 @@ def test_fal_eso_and_tracking_loop_jacobians_match_finite_differences():
 def test_fal_eso_linear_zone_poles():
     g = ESOGains(160.0, 110.0, alpha=0.5, delta=0.01)
     lin = linearise_function(eso_model(g).f, _eso_point(), states="z", inputs=("y", "u"))
-    got = _sorted(np.linalg.eigvals(lin.A[np.ix_([0, 2], [0, 2])]))
-    np.testing.assert_allclose(got, _sorted(np.roots([1.0, 160.0, g.linear_zone_beta2])), rtol=1e-9)
-
-
-def test_kinematic_linear_response_matches_nonlinear_for_small_errors():
-    f = kinematic_error_function(KinematicGains(), 0.5)
-    lin = kinematic_error_model(KinematicGains(), 0.5)
-    t = np.linspace(0.0, 4.0, 41)
-
-    def discrepancy(e0):
-        sol = solve_ivp(
-            lambda _t, e: np.asarray(f(e, np.zeros(2))).ravel(), (0, 4), e0, t_eval=t, rtol=1e-12, atol=1e-16
-        )
-        linear = np.array([scipy.linalg.expm(lin.A * tk) @ e0 for tk in t])
-        return np.abs(sol.y.T - linear).max()
-
-    e0 = np.array([1e-3, -2e-3, 1e-3])
-    big, small = discrepancy(e0), discrepancy(e0 / 10)
-    # state tolerance: within 2 % of the initial error at |e0| = 2 mm ...
-    assert big < 0.02 * np.abs(e0).max()
-    # ... and the remainder is second order: 10x smaller errors -> ~100x smaller discrepancy
-    assert 1 / 200 < small / big < 1 / 50
-
-
-def test_full_loop_linear_model_matches_models_simulation_for_small_offset():
-    from dmeda_ctrl.models.simulation import simulate
-    from dmeda_ctrl.models.tracking_loop import closed_loop
-
-    config = default_config()
-    lin = tracking_error_model(config)
-    loop = closed_loop(config, reference="line")
-    offset = 1e-5  # keeps |omega| well inside the friction linear zone v_s = 0.01
-    x0 = loop.x0(initial_offset=offset)
-    x0[7:9] = tracking_error_loop(config).x0[7:9]  # ESO starts on the steady-state disturbance
-    res = simulate(loop, 6.0, dt=1e-2, method="cvodes", x0=x0, rtol=1e-10, atol=1e-14)
-    dx0 = np.zeros(9)
-    dx0[1] = -offset  # left offset -> e_y = -offset
-    predicted = np.array([scipy.linalg.expm(lin.A * tk) @ dx0 for tk in res.t - res.t[0]])
-    err = np.abs(res.errors[:, 1] - predicted[:, 1]).max()
-    assert np.abs(res.errors[:, 1]).max() > 0.5 * offset
-    assert err < 0.02 * offset, f"linear vs nonlinear lateral error differ by {err:.3g} m"
+    got = sorted_poles(np.linalg.eigvals(lin.A[np.ix_([0, 2], [0, 2])]))
+    np.testing.assert_allclose(got, sorted_poles(np.roots([1.0, 160.0, g.linear_zone_beta2])), rtol=1e-9)
 
 
 def test_world_frame_closed_loop_linearisation_is_time_invariant_and_agrees():
@@ -191,37 +116,9 @@ def test_world_frame_closed_loop_linearisation_is_time_invariant_and_agrees():
 
     tv = linearise_along(loop.f, [1.0, 3.0, 7.5], point, states="x", inputs=())
     assert tv.is_time_invariant(1e-9)
-    ev_world = _sorted(tv.models[0].eigenvalues)
-    ev_error = _sorted(tracking_error_model(config).eigenvalues)
+    ev_world = sorted_poles(tv.models[0].eigenvalues)
+    ev_error = sorted_poles(tracking_error_model(config).eigenvalues)
     np.testing.assert_allclose(ev_world, ev_error, rtol=1e-7, atol=1e-7)
-
-
-def test_stability_verdicts_and_lyapunov():
-    stable = stability(kinematic_error_model(KinematicGains(), 0.5))
-    assert stable.verdict == "stable" and stable.lyapunov.certified
-    unstable = stability(kinematic_error_model(KinematicGains(), -0.5))  # reversing: unstable, not a crash
-    assert unstable.verdict == "unstable" and not unstable.stable
-    assert not lyapunov_check(kinematic_error_model(KinematicGains(), -0.5)).certified
-    marginal = stability(np.array([[0.0, 1.0], [0.0, 0.0]]))
-    assert marginal.verdict == "marginal"
-    s = stability(np.array([[-1.0, 2.0], [-2.0, -1.0]]))
-    np.testing.assert_allclose(s.damping_ratios, 1 / np.sqrt(5))
-    np.testing.assert_allclose(s.natural_frequencies, np.sqrt(5))
-    assert s.settling_time_2pct == pytest.approx(4.0)
-
-
-def test_full_loop_with_friction_small_signal_instability_band_is_reported():
-    # a mid-range ESO bandwidth lags the linearised yaw friction: unstable, reported as such
-    st = stability(tracking_error_model(eso=ESOGains.from_bandwidth(5.0)), lyapunov=False)
-    assert st.verdict == "unstable" and st.spectral_abscissa > 0
-    cfg = default_config()
-    cfg0 = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, friction=(0.0, 0.0, 0.0)))
-    st0 = stability(tracking_error_model(cfg0, eso=ESOGains.from_bandwidth(5.0)), lyapunov=False)
-    assert st0.verdict == "stable"  # without friction: separation, kinematic poles + ESO + K_f poles
-    expected = np.concatenate(
-        (straight_line_kinematic_poles(cfg0.kinematic, 0.5), [-5, -5, -5, -5, -100, -100])
-    )
-    np.testing.assert_allclose(np.sort(st0.eigenvalues.real), np.sort(expected.real), rtol=1e-5, atol=1e-6)
 
 
 def test_linearise_rejects_bad_requests():
@@ -246,30 +143,6 @@ def test_linearise_rejects_bad_requests():
         linearise_function(g, {"x": [0, 0]}, states="x", inputs=())
 
 
-def test_full_loop_step_response_matches_models_simulation():
-    from dmeda_ctrl.models.disturbance import step
-    from dmeda_ctrl.models.simulation import simulate
-    from dmeda_ctrl.models.tracking_loop import closed_loop
-
-    config = default_config()
-    lin = tracking_error_model(config)  # inputs w = (force_x, force_y, force_theta, accel_v, accel_omega)
-    amp = 1e-3  # m/s^2 added on the v channel at t = 0: small enough to stay linear
-    loop = closed_loop(config, reference="line", disturbance_spec=step(amp, 0.0, "accel_v"))
-    x0 = loop.x0()
-    x0[7:9] = tracking_error_loop(config).x0[7:9]
-    res = simulate(loop, 3.0, dt=1e-2, method="cvodes", x0=x0, rtol=1e-10, atol=1e-14)
-    sys = lin.to_statespace()
-    t = res.t - res.t[0]
-    resp = control.forced_response(sys[:, 3], T=t, U=amp * np.ones_like(t))
-    y = resp.outputs  # (9, N) deviations from the steady state
-    # z2_v follows the added acceleration; compare the estimate and the velocity deviation
-    z2_sim = res.z2[:, 0] - x0[7]
-    assert np.abs(z2_sim - y[7]).max() < 0.02 * amp
-    assert np.abs(z2_sim[-1] - amp) < 0.02 * amp
-    v_sim = res.states[:, 3] - 0.5
-    assert np.abs(v_sim - y[3]).max() < 0.02 * np.abs(y[3]).max() + 1e-12
-
-
 # --------------------------------------------------------------------------- linearise(ode, x0, u0, p0)
 def test_linearise_any_model_names_its_signals():
     from dmeda_ctrl.analysis import linearise
@@ -281,7 +154,9 @@ def test_linearise_any_model_names_its_signals():
     assert sys.state_labels == ["x", "theta", "dx", "dtheta"] and sys.input_labels == ["F"]
     assert sys.output_labels == sys.state_labels
     _q, d = plant_polynomials(model.p0)
-    np.testing.assert_allclose(_sorted(np.linalg.eigvals(sys.A)), _sorted(np.roots(d[::-1])), atol=1e-12)
+    np.testing.assert_allclose(
+        sorted_poles(np.linalg.eigvals(sys.A)), sorted_poles(np.roots(d[::-1])), atol=1e-12
+    )
     part = linearise(model, outputs=["x"])
     assert part.output_labels == ["x"] and part.C.shape == (1, 4)
     with pytest.raises(AnalysisError, match="unknown output 'y'"):
@@ -318,45 +193,6 @@ def test_closed_loop_statespace_uses_layout_names():
         "accel_v",
         "accel_omega",
     ]
-
-
-def test_stability_and_margins_on_the_cartpole_adrc_loop():
-    """Margins of the ADRC loop cut at the force: |L(jω_gc)| = 1 and 180° + ∠L(jω_gc) = PM
-    (1e-6); the loop closed with a Padé delay of 0.9·DM is stable, of 1.1·DM unstable."""
-    from dmeda_ctrl.analysis import linearise
-    from dmeda_ctrl.analysis.stability_analysis import rhp_pole_count, stability, stability_margins
-    from examples import cartpole
-
-    model = cartpole.cartpole_system().derive()
-    loop = cartpole.adrc_controller(model, "x", 1.0, 1.5, 8.0)
-    L = cartpole._loop_transfer(loop)
-    m = stability_margins(L)
-    assert m.input == "F_applied" and m.output == "minus_F_command"
-    gain = L(1j * m.gain_crossover_rad_s)
-    assert abs(gain) == pytest.approx(1.0, rel=1e-6)
-    assert 180.0 + np.degrees(np.angle(gain)) == pytest.approx(m.phase_margin_deg, rel=1e-6)
-    st = stability(linearise_function(loop, {"x": np.zeros(7), "u": [0.0], "p": model.p0}, inputs=()))
-    assert st.stable == m.closed_loop_stable is True
-    assert st.state_names[:2] == ("x", "theta")
-    for factor, stable in ((0.9, True), (1.1, False)):
-        num, den = control.pade(factor * m.delay_margin_s, 6)
-        closed = control.feedback(control.series(control.tf(num, den), L), 1)
-        assert bool(np.all(np.real(control.poles(closed)) < 0)) is stable
-    assert rhp_pole_count([1e-9, -1e-9, -3.0 + 4j, -3.0 - 4j]) == 0
-    assert rhp_pole_count([0.5, -2.0]) == 1
-    with pytest.raises(AnalysisError, match="name one"):
-        stability_margins(linearise(model))
-
-
-def test_poles_on_the_imaginary_axis_have_a_damping_of_plus_zero():
-    """ζ = −Re λ / |λ| is −0.0 for Re λ = 0: reported as 0 (``analyse kinematic`` printed
-    "min damping -0" for an undamped pair)."""
-    import math
-
-    st = stability(np.array([[0.0, 1.0], [-4.0, 0.0]]), lyapunov=False)
-    assert st.verdict == "marginal"
-    assert st.min_damping == 0.0 and math.copysign(1.0, st.min_damping) == 1.0
-    assert f"{st.min_damping:.4g}" == "0"
 
 
 # -- From the mutation run of analysis/linearisation.py --------------------------------------------

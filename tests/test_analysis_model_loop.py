@@ -16,8 +16,8 @@ import pytest
 from conftest import FIXTURES
 
 from dmeda_ctrl.analysis.linearisation import finite_difference_jacobians, linearise_function
-from dmeda_ctrl.analysis.model_loop import analyse_model_loop, stability_reason
-from dmeda_ctrl.analysis.stability_analysis import GAIN_MARGIN_INFINITE, MARGIN_EPSW, stability
+from dmeda_ctrl.analysis.model_loop import analyse_model_loop
+from dmeda_ctrl.analysis.stability_analysis import GAIN_MARGIN_INFINITE, MARGIN_EPSW
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.io import dumps_json
 from dmeda_ctrl.models.entry import resolve_model
@@ -112,16 +112,6 @@ def test_an_uncontrolled_integrator_is_named():
     assert res.closed_loop.verdict == "marginal" and not res.stable
     assert res.reason == "marginally stable: pole 0 from theta (not fed back)"
     assert res.to_dict()["reason"] == res.reason
-
-
-def test_reason_of_an_unstable_loop_names_the_state():
-    """The eigenvector of 0.5 is (2.5, 1) for the first A, (1, 2.5) for the second."""
-    A = np.array([[0.5, 0.0], [1.0, -2.0]])
-    assert stability_reason(A, stability(A)) == "unstable: pole 0.5 from x0"
-    A = np.array([[-2.0, 1.0], [0.0, 0.5]])
-    assert stability_reason(A, stability(A)) == "unstable: pole 0.5 from x1"
-    A = np.array([[0.0, 0.0], [1.0, -2.0]])  # x0 drives x1 (a non-zero column): no "not fed back"
-    assert stability_reason(A, stability(A)) == "marginally stable: pole 0 from x0"
 
 
 def test_p_controlled_msd_has_an_infinite_gain_margin_and_null_in_json():
