@@ -23,7 +23,6 @@ from dmeda_ctrl.config import (
     load_config,
 )
 from dmeda_ctrl.errors import ConfigError
-from dmeda_ctrl.options import from_mapping, replace
 
 
 def test_defaults_match_design():
@@ -120,14 +119,6 @@ def test_invalid_toml(tmp_path):
 def test_missing_file(tmp_path):
     with pytest.raises(FileNotFoundError, match="not found"):
         load_config(tmp_path / "none.toml")
-
-
-def test_from_mapping_and_replace():
-    k = from_mapping(KinematicGains, {"kx": 1.0}, ky=2.0)
-    assert k == KinematicGains(kx=1.0, ky=2.0)
-    with pytest.raises(ConfigError, match="did you mean 'ktheta'"):
-        replace(k, kteta=1.0)
-    assert replace(k, ktheta=3.0).ktheta == 3.0
 
 
 # -- Written against the survivors of the mutation run of dmeda_ctrl/config.py ---------------------

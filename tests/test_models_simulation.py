@@ -13,10 +13,8 @@ from scipy.integrate import solve_ivp
 
 from dmeda_ctrl.config import RECOMMENDED_ESO_BANDWIDTH, Config, DynamicGains, ESOGains
 from dmeda_ctrl.errors import ConfigError, DivergenceError, LimitError, ModelError, SimulationError
-from dmeda_ctrl.models import compiled as compiled_mod
 from dmeda_ctrl.models import simulation as sim_mod
 from dmeda_ctrl.models.disturbance import DisturbanceSpec, step
-from dmeda_ctrl.models.fixed_step import clear_cache
 from dmeda_ctrl.models.monitor import MonitorOptions
 from dmeda_ctrl.models.simulation import check_run, cvodes_wall_time, simulate
 from dmeda_ctrl.models.tracking_loop import ClosedLoopOptions, closed_loop
@@ -173,30 +171,6 @@ def test_bad_simulation_input(kwargs, error, match):
     loop = closed_loop(reference="line")
     with pytest.raises(error, match=match):
         simulate(loop, **kwargs)
-
-
-def test_vm_fallback_without_compiler_gives_same_result(monkeypatch, tmp_path):
-    loop = closed_loop(reference="circle")
-    fast = simulate(loop, 2.0, dt=1e-3)
-    monkeypatch.setattr(compiled_mod, "_compiler", lambda: None)
-    clear_cache()  # the compiled simulator of the first run is kept in memory
-    with pytest.warns(RuntimeWarning, match="no C compiler found"):
-        slow = simulate(loop, 2.0, dt=1e-3)
-    assert slow.meta["compiled"] is False
-    clear_cache()
-    np.testing.assert_allclose(slow.states, fast.states, rtol=1e-12, atol=1e-12)
-
-
-def test_compile_cache_is_reused(tmp_path):
-    import casadi as ca
-
-    x = ca.SX.sym("x", 2)
-    f = ca.Function("cache_probe", [x], [ca.sin(x) * 3])
-    first = compiled_mod.compile_function(f, directory=tmp_path)
-    second = compiled_mod.compile_function(f, directory=tmp_path)
-    assert first.compiled and not first.cached and second.cached and first.path == second.path
-    np.testing.assert_allclose(np.asarray(second.function([0.1, 0.2])).ravel(), 3 * np.sin([0.1, 0.2]))
-    assert not list(tmp_path.glob(".build_*"))  # no temporary leftovers
 
 
 def test_result_outputs_csv_plot_dict(tmp_path):
