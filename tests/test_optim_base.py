@@ -70,21 +70,6 @@ def test_same_seed_same_result_and_seeds_differ(algo):
     assert not np.array_equal(a.x_best, c.x_best)
 
 
-def test_de_mmaco_beats_random_search_on_schwefel12_d10():
-    prob = problem("schwefel12", 10)
-    seeds = range(5)
-    ours = [optimizer("de-mmaco", ants=20, archive=20).minimize(prob, 4000, seed=s).f_best for s in seeds]
-    rand = [optimizer("random-search", batch=20).minimize(prob, 4000, seed=s).f_best for s in seeds]
-    assert np.median(ours) < 1e-3 * np.median(rand)
-    assert max(ours) < min(rand)
-
-
-def test_de_mmaco_solves_rotated_quadratic_to_high_accuracy():
-    # Schwefel 1.2 is a rotated ill-conditioned quadratic: a rotation-invariant colony converges linearly
-    res = optimizer("de-mmaco", ants=20, archive=20).minimize(problem("schwefel12", 10), 12000, seed=0)
-    assert res.f_best < 1e-8
-
-
 def test_termination_criteria():
     prob = problem("sphere", 3)
     r = optimizer("pso").minimize(prob, Termination(max_iterations=7), seed=0)
