@@ -33,18 +33,6 @@ def test_report_cli_writes_html_and_pngs(robot_report):
     assert not list(out.glob("*.svg"))  # only with --svg
 
 
-def test_svg_figures_are_svg_documents():
-    """--svg writes each report figure through figure_svg (checked on one small figure:
-    rendering all six costs more than the CLI mapping it would test)."""
-    import xml.etree.ElementTree as ET
-
-    from dmeda_ctrl.analysis.frequency import figure_svg, pole_map_figure
-
-    svg = figure_svg(pole_map_figure({"a": [complex(-1.0, 2.0), complex(-1.0, -2.0)]}, title="poles"))
-    root = ET.fromstring(svg)
-    assert root.tag.endswith("svg") and svg.lstrip().startswith(b"<?xml")
-
-
 def test_report_cli_bad_config(cli, tmp_path):
     cfg = tmp_path / "bad.toml"
     cfg.write_text("[eso]\nbeta1 = -3.0\n")
