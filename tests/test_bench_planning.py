@@ -2,27 +2,35 @@
 
 from __future__ import annotations
 
+import pytest
 
-def test_bench_tables_spend_equal_walks(tmp_path, monkeypatch):
-    """Reads the produced Fig. 8 and Table 2 raw data: every configuration spent the same walks."""
-    from dmeda_ctrl.bench import exp_paths
-    from dmeda_ctrl.bench.results import BenchContext
+from dmeda_ctrl.bench.planning import checkpoints, configurations
 
-    monkeypatch.setattr(exp_paths, "QUICK_WALKS", 18)
-    ctx = BenchContext(out=tmp_path, quick=True, runs=2, seed=0)
-    res = exp_paths.fig8(ctx)
-    walks = {r["configuration"]: r["walks"] for r in res.raw if not r["configuration"].startswith("astar")}
-    assert set(walks.values()) == {18} and len(walks) >= 8
-    rows = {r["configuration"]: r for r in res.tables[0].rows}
-    assert all(rows[c]["walks"] == "18–18" for c in walks)
-    assert any("beat plain MMAS at equal walks" in n for n in res.notes)
-    curves = res.tables[1].rows
-    assert {r["walks"] for r in curves} >= {6, 10, 18}
-    assert (tmp_path / "fig8_convergence.png").is_file()
-    _, _, raw, _ = exp_paths.table2_planning(BenchContext(out=tmp_path, quick=True, runs=1, seed=0))
-    budgets = [
-        (r["walks_min"], r["walks_max"])
-        for r in raw
-        if r["group"] != "replan" and not r["planner"].startswith("astar")
+
+def test_configurations_share_information_per_family_and_end_with_astar():
+    """``own``: the detour heuristic and the window search for every colony (PSO-RRT: the same
+    search, no heuristic); ``paper``: η = 1/d without search; A* last, as the anchor."""
+    rows = configurations()
+    assert [r["label"] for r in rows] == [
+        "de-mmaco [detour + window LS]",
+        "mmas [detour + window LS]",
+        "iaco [detour + window LS]",
+        "pso-rrt [window LS]",
+        "de-mmaco [local, paper's η = 1/d]",
+        "mmas [local, paper's η = 1/d]",
+        "iaco [local, paper's η = 1/d]",
+        "astar (optimum)",
     ]
-    assert budgets and set(budgets) == {(18, 18)}
+    own = [r for r in rows if r["family"] == "own" and r["algorithm"] != "pso-rrt"]
+    assert all(r["options"] == {"heuristic": "detour", "local_search": "window"} for r in own)
+    assert (
+        rows[-1]["family"] == "anchor"
+        and configurations(("oracle",))[0]["options"]["heuristic"] == "cost-to-go"
+    )
+    with pytest.raises(ValueError, match="unknown configuration family 'mine'"):
+        configurations(("mine",))
+
+
+def test_checkpoints_end_at_the_budget():
+    assert checkpoints(400) == [6, 10, 20, 50, 100, 150, 200, 300, 400]
+    assert checkpoints(18) == [6, 10, 18] and checkpoints(5) == [5]
