@@ -1,13 +1,18 @@
-"""models/chunk_build.py: the ``mapaccum`` chunk is its record step repeated, and the groups it
-records (and where the applied torque comes from) follow the loop's delay."""
+"""models/chunk_build.py: the ``mapaccum`` chunk is its record step repeated, the groups it
+records (and where the applied torque comes from) follow the loop's delay, and without a
+compiler, a failed compilation or an unloadable library the CasADi chunk runs instead of the
+native driver."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_models_native_chunk import LOOPS
 
 from dmeda_ctrl.config import Config, DynamicGains
+from dmeda_ctrl.models import chunk_build, fixed_step
 from dmeda_ctrl.models.chunk_build import applied_torque_source, build_chunk, record_step, recorded_outputs
+from dmeda_ctrl.models.fixed_step import fixed_step_simulator
 from dmeda_ctrl.models.tracking_loop import CLOSED_LOOP_OUTPUTS, ClosedLoopOptions, closed_loop
 
 
@@ -60,3 +65,45 @@ def test_where_the_applied_torque_comes_from(loop, n_shift, source):
     groups = recorded_outputs(made, n_shift)
     assert "z2" not in groups and "dvc" not in groups  # copies of the states / unused
     assert ("tau_applied" in groups) is (source == "tau_applied")
+
+
+def test_without_a_compiler_the_casadi_chunk_runs(monkeypatch, tmp_path):
+    """No compiler: no native driver, the chunk runs in the CasADi VM (one warning), same numbers."""
+    loop = LOOPS["plain"]()
+    monkeypatch.setattr(chunk_build, "compile_source", lambda *a, **k: "no C compiler found")
+    monkeypatch.setattr(chunk_build, "compile_cached", _vm_only)
+    fixed_step.clear_cache()
+    sim = fixed_step_simulator(loop, 2e-3, steps_per_chunk=150, cache_directory=tmp_path)
+    assert sim.native is None and not sim.compiled
+    fixed_step.clear_cache()
+
+
+def _vm_only(name, recipe, build, flags=None, directory=None):
+    from dmeda_ctrl.models.compiled import CompiledFunction
+
+    return CompiledFunction(build(), False, False, 0.0)
+
+
+def test_a_failed_native_compilation_warns_and_uses_the_casadi_chunk(monkeypatch, tmp_path):
+    loop = LOOPS["plain"]()
+    monkeypatch.setattr(chunk_build, "compile_source", lambda *a, **k: "compilation failed: boom")
+    fixed_step.clear_cache()
+    with pytest.warns(RuntimeWarning, match="native chunk: compilation failed: boom; using the CasADi chunk"):
+        sim = fixed_step_simulator(loop, 2e-3, steps_per_chunk=150, cache_directory=tmp_path)
+    assert sim.native is None and sim.compiled  # the compiled mapaccum chunk
+    monkeypatch.undo()
+    fixed_step.clear_cache()
+    assert fixed_step_simulator(loop, 2e-3, steps_per_chunk=150, cache_directory=tmp_path).native is not None
+    fixed_step.clear_cache()
+
+
+def test_an_unloadable_library_warns_and_uses_the_casadi_chunk(monkeypatch, tmp_path):
+    loop = LOOPS["plain"]()
+    bad = tmp_path / "not_a_library.so"
+    bad.write_text("not ELF")
+    monkeypatch.setattr(chunk_build, "compile_source", lambda *a, **k: (bad, True))
+    fixed_step.clear_cache()
+    with pytest.warns(RuntimeWarning, match="native chunk: cannot load"):
+        sim = fixed_step_simulator(loop, 2e-3, steps_per_chunk=150, cache_directory=tmp_path)
+    assert sim.native is None
+    fixed_step.clear_cache()

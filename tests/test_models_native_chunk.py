@@ -114,48 +114,6 @@ def test_simulate_native_equals_the_virtual_machine():
     assert native.metrics.position_error_rms == pytest.approx(vm.metrics.position_error_rms, rel=1e-12)
 
 
-def test_without_a_compiler_the_casadi_chunk_runs(monkeypatch, tmp_path):
-    """No compiler: no native driver, the chunk runs in the CasADi VM (one warning), same numbers."""
-    loop = LOOPS["plain"]()
-    monkeypatch.setattr(chunk_build, "compile_source", lambda *a, **k: "no C compiler found")
-    monkeypatch.setattr(chunk_build, "compile_cached", _vm_only)
-    fixed_step.clear_cache()
-    sim = fixed_step_simulator(loop, 2e-3, steps_per_chunk=150, cache_directory=tmp_path)
-    assert sim.native is None and not sim.compiled
-    fixed_step.clear_cache()
-
-
-def _vm_only(name, recipe, build, flags=None, directory=None):
-    from dmeda_ctrl.models.compiled import CompiledFunction
-
-    return CompiledFunction(build(), False, False, 0.0)
-
-
-def test_a_failed_native_compilation_warns_and_uses_the_casadi_chunk(monkeypatch, tmp_path):
-    loop = LOOPS["plain"]()
-    monkeypatch.setattr(chunk_build, "compile_source", lambda *a, **k: "compilation failed: boom")
-    fixed_step.clear_cache()
-    with pytest.warns(RuntimeWarning, match="native chunk: compilation failed: boom; using the CasADi chunk"):
-        sim = fixed_step_simulator(loop, 2e-3, steps_per_chunk=150, cache_directory=tmp_path)
-    assert sim.native is None and sim.compiled  # the compiled mapaccum chunk
-    monkeypatch.undo()
-    fixed_step.clear_cache()
-    assert fixed_step_simulator(loop, 2e-3, steps_per_chunk=150, cache_directory=tmp_path).native is not None
-    fixed_step.clear_cache()
-
-
-def test_an_unloadable_library_warns_and_uses_the_casadi_chunk(monkeypatch, tmp_path):
-    loop = LOOPS["plain"]()
-    bad = tmp_path / "not_a_library.so"
-    bad.write_text("not ELF")
-    monkeypatch.setattr(chunk_build, "compile_source", lambda *a, **k: (bad, True))
-    fixed_step.clear_cache()
-    with pytest.warns(RuntimeWarning, match="native chunk: cannot load"):
-        sim = fixed_step_simulator(loop, 2e-3, steps_per_chunk=150, cache_directory=tmp_path)
-    assert sim.native is None
-    fixed_step.clear_cache()
-
-
 def test_a_failing_step_is_an_error(monkeypatch):
     loop = LOOPS["plain"]()
     sim = fixed_step_simulator(loop, 2e-3, steps_per_chunk=150)
