@@ -155,3 +155,21 @@ def movingai_dir() -> Path:
             pytest.fail(message + " (CI is set: the benchmark data is required)")
         pytest.skip(message)
     return SHARED_BENCHMARKS
+
+
+@pytest.fixture(scope="module")
+def paper_analysis_stage(tmp_path_factory):
+    """The demo's analysis stage on the paper's configuration, quick: ``(out, summary)``
+    (one report serves every test of a module)."""
+    import dataclasses
+
+    import numpy as np
+
+    from dmeda_ctrl.config import ESOGains, default_config
+    from dmeda_ctrl.demo import DemoContext
+    from dmeda_ctrl.demo.analysis import analysis_stage
+
+    out = tmp_path_factory.mktemp("demo")
+    config = dataclasses.replace(default_config(), eso=ESOGains.paper())
+    ctx = DemoContext(out=out, config=config, seed=1, rng=np.random.default_rng(1), quick=True)
+    return out, analysis_stage(ctx)

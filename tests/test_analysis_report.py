@@ -1,36 +1,22 @@
-"""The HTML report: self-contained, states the verdict, margins, observer speed; demo stage."""
+"""The HTML report: self-contained, states the verdict, margins, observer speed."""
 
 from __future__ import annotations
 
 import base64
-import dataclasses
 import io
 import json
 import re
 
-import numpy as np
 import pytest
 from PIL import Image
 
 from dmeda_ctrl.analysis.report import eso_choice
 from dmeda_ctrl.config import ESOGains, default_config
-from dmeda_ctrl.demo.analysis import analysis_stage
 from dmeda_ctrl.errors import AnalysisError
 
 
-@pytest.fixture(scope="module")
-def stage(tmp_path_factory):
-    """The demo stage on the paper's configuration (one quick report serves every test here)."""
-    from dmeda_ctrl.demo import DemoContext
-
-    out = tmp_path_factory.mktemp("demo")
-    config = dataclasses.replace(default_config(), eso=ESOGains.paper())
-    ctx = DemoContext(out=out, config=config, seed=1, rng=np.random.default_rng(1), quick=True)
-    return out, analysis_stage(ctx)
-
-
-def test_report_is_self_contained_and_says_what_matters(stage):
-    out, _ = stage
+def test_report_is_self_contained_and_says_what_matters(paper_analysis_stage):
+    out, _ = paper_analysis_stage
     html_path = out / "report" / "report.html"
     html = html_path.read_text(encoding="utf-8")
     assert "<html" in html and html.rstrip().endswith("</html>")
@@ -59,15 +45,6 @@ def test_report_is_self_contained_and_says_what_matters(stage):
         paper["square_wave_error_max_linear"], rel=0.01
     )
     assert s["recommendation"]["bandwidth_rad_s"] == 40.0
-
-
-def test_analysis_stage_returns_files_and_key_numbers(stage):
-    out, res = stage
-    assert "report/report.html" in res["files"] and "report/summary.json" in res["files"]
-    for f in res["files"]:
-        assert (out / f).is_file()
-    assert res["stable"] is True and res["recommended_eso_bandwidth_rad_s"] == 40.0
-    assert 0.01 < res["delay_margin_v_s"] < 0.02
 
 
 def test_eso_choice():

@@ -1,23 +1,17 @@
 """demo/analysis.py: the analysis stage writes the report of the run's configuration and
-summarises it with the report's own numbers (quick mode, about 3 s)."""
+summarises it with the report's own numbers (one quick stage on the paper's configuration,
+conftest's ``paper_analysis_stage``)."""
 
 from __future__ import annotations
 
 import json
 
-import numpy as np
 
-from dmeda_ctrl.config import default_config
-from dmeda_ctrl.demo.analysis import analysis_stage
-from dmeda_ctrl.demo.context import DemoContext
-
-
-def test_the_stage_summary_is_the_reports_summary(tmp_path):
-    ctx = DemoContext(out=tmp_path, config=default_config(), seed=0, rng=np.random.default_rng(0), quick=True)
-    summary = analysis_stage(ctx)
+def test_the_stage_summary_is_the_reports_summary(paper_analysis_stage):
+    out, summary = paper_analysis_stage
     assert summary["files"] == ["report/report.html", "report/summary.json"]
-    assert all((tmp_path / f).is_file() for f in summary["files"])
-    report = json.loads((tmp_path / "report" / "summary.json").read_text())
+    assert all((out / f).is_file() for f in summary["files"])
+    report = json.loads((out / "report" / "summary.json").read_text())
     margins = report["margins"]
     assert summary["stable"] is report["stable"] is True and summary["verdict"] == report["verdict"]
     assert summary["phase_margin_v_deg"] == margins["v"]["phase_margin_deg"]
@@ -26,3 +20,12 @@ def test_the_stage_summary_is_the_reports_summary(tmp_path):
     assert summary["phase_margin_v_deg"] != summary["phase_margin_omega_deg"]  # the two loops differ
     assert summary["recommended_eso_bandwidth_rad_s"] == report["recommendation"]["bandwidth_rad_s"]
     assert summary["seconds"] > 0
+
+
+def test_analysis_stage_returns_files_and_key_numbers(paper_analysis_stage):
+    out, res = paper_analysis_stage
+    assert "report/report.html" in res["files"] and "report/summary.json" in res["files"]
+    for f in res["files"]:
+        assert (out / f).is_file()
+    assert res["stable"] is True and res["recommended_eso_bandwidth_rad_s"] == 40.0
+    assert 0.01 < res["delay_margin_v_s"] < 0.02
