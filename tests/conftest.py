@@ -107,6 +107,26 @@ def fd_jacobian(fun, x0, h=1e-6):
     return np.column_stack(cols)
 
 
+def line_run(n=1001, duration=10.0, offset=None):
+    """A synthetic tracking run (times, states, references): the reference on the x axis at
+    1 m/s; the robot lags/offsets by a known amount (*offset(t)*, lateral)."""
+    import numpy as np
+
+    t = np.linspace(0.0, duration, n)
+    refs = np.column_stack([t, 0 * t, 0 * t, 1 + 0 * t, 0 * t, 0 * t, 0 * t])
+    off = np.zeros_like(t) if offset is None else offset(t)
+    states = np.column_stack([t, off, 0 * t, 1 + 0 * t, 0 * t])
+    return t, states, refs
+
+
+def sorted_poles(p):
+    """*p* as complex numbers sorted by real part, then imaginary part (to compare pole sets)."""
+    import numpy as np
+
+    p = np.asarray(p, dtype=complex)
+    return p[np.lexsort((p.imag, p.real))]
+
+
 @pytest.fixture
 def cli():
     """The :func:`run_cli` helper as a fixture."""
@@ -135,3 +155,21 @@ def movingai_dir() -> Path:
             pytest.fail(message + " (CI is set: the benchmark data is required)")
         pytest.skip(message)
     return SHARED_BENCHMARKS
+
+
+@pytest.fixture(scope="module")
+def paper_analysis_stage(tmp_path_factory):
+    """The demo's analysis stage on the paper's configuration, quick: ``(out, summary)``
+    (one report serves every test of a module)."""
+    import dataclasses
+
+    import numpy as np
+
+    from dmeda_ctrl.config import ESOGains, default_config
+    from dmeda_ctrl.demo import DemoContext
+    from dmeda_ctrl.demo.analysis import analysis_stage
+
+    out = tmp_path_factory.mktemp("demo")
+    config = dataclasses.replace(default_config(), eso=ESOGains.paper())
+    ctx = DemoContext(out=out, config=config, seed=1, rng=np.random.default_rng(1), quick=True)
+    return out, analysis_stage(ctx)
