@@ -181,6 +181,11 @@ class NativeBlock(Block):
         fn.args[3][:] = self.p
         self.x, self.u, self.y = fn.args[0], fn.args[1], fn.res[0]
         self.xdot = fn.res[1]  # stage coupling: ẋ; zoh: the state after the RK4 step
+        # the outputs at the start: a block without feedthrough is never refreshed before its
+        # first step, so y(x0) would otherwise be recorded and sent as 0 at t0 (a feedthrough
+        # block is evaluated again with its inputs by the initial exchange)
+        fn.args[2][0] = t0
+        fn()
 
     def last_step(self, h: float) -> None:
         """Take the coming (last) communication steps with the length *h*: rebuild the fused step.
