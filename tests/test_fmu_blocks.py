@@ -31,6 +31,10 @@ def test_parameters_and_starts_are_checked_before_the_run():
         block.set_parameter("k", "x")
     with pytest.raises(FMUInputError, match=r"parameter d.x: not a parameter \(causality output"):
         block.set_parameter("x", 2.0)
+    with pytest.raises(FMUInputError, match=r"parameter d.kk: d has no variable 'kk'; did you mean 'k'\?"):
+        block.set_parameter("kk", 1.0)
+    with pytest.raises(FMUInputError, match=r"start value d.xx: d has no variable 'xx'; did you mean 'x'\?"):
+        block.set_start("xx", 1.0)
 
 
 def test_model_exchange_through_the_master_rk4():

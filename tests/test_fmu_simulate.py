@@ -51,3 +51,9 @@ def test_the_first_non_finite_value_of_a_result_is_a_divergence():
     with pytest.raises(DivergenceError, match=r"plant.fmu: diverged at t = 0.2 s: y\[2\] is inf") as info:
         check_result(res, "plant.fmu")
     assert info.value.t == 0.2 and info.value.reason == "y[2] not finite"
+    res["x"][3] = np.nan  # a later row of an earlier column: the earliest time is still reported
+    with pytest.raises(DivergenceError, match=r"at t = 0.2 s: y\[2\] is inf"):
+        check_result(res, "plant.fmu")
+    res["x"][1] = np.nan  # now the earliest
+    with pytest.raises(DivergenceError, match=r"at t = 0.1 s: x is nan"):
+        check_result(res, "plant.fmu")

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.errors import FMUInputError
+from dmeda_ctrl.reference_table import suggest
 
 from .adapter import FMUAdapter, FMUStop, ValueBuffer, VariableInfo, check_value
 from .events import FMUPart, MEIntegrator
@@ -323,6 +324,14 @@ class FMUBlock(Block):
         exp = md.defaultExperiment
         self.default_step = float(exp.stepSize) if exp is not None and exp.stepSize else None
 
+    def _variable(self, name: str, what: str) -> VariableInfo:
+        """The FMU's variable *name*, or a typed error naming the closest one."""
+        if name not in self.info:
+            raise FMUInputError(
+                f"{what}: {self.name} has no variable {name!r}{suggest(name, list(self.info))}"
+            )
+        return self.info[name]
+
     def set_parameter(self, name: str, value: Any) -> None:
         """Set a parameter before initialisation (checked: causality, type, range).
 
@@ -333,8 +342,8 @@ class FMUBlock(Block):
         value : object
             Value (list for arrays).
         """
-        v = self.info[name]
         what = f"parameter {self.name}.{name}"
+        v = self._variable(name, what)
         if v.causality == "structuralParameter":
             raise FMUInputError(f"{what}: structural parameters (array sizes) cannot be changed here")
         if v.causality != "parameter" or v.variability not in ("fixed", "tunable"):
@@ -353,7 +362,7 @@ class FMUBlock(Block):
         value : object
             Value (list for arrays).
         """
-        v = self.info[name]
+        v = self._variable(name, f"start value {self.name}.{name}")
         what = f"start value of {self.name}.{name}"
         if not v.settable_start:
             raise FMUInputError(

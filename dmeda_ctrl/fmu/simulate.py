@@ -135,7 +135,7 @@ def result_columns(res: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def check_result(res: np.ndarray, source: str) -> None:
-    """Raise :class:`DivergenceError` at the first non-finite value of a result table.
+    """Raise :class:`DivergenceError` at the earliest non-finite value of a result table (any column).
 
     Parameters
     ----------
@@ -145,13 +145,18 @@ def check_result(res: np.ndarray, source: str) -> None:
         The FMU's name, for messages.
     """
     times = res["time"]
+    first: tuple[int, str, Any] | None = None  # the earliest row with a non-finite value
     for name, col in result_columns(res).items():
         if col.dtype.kind == "f" and not np.all(np.isfinite(col)):
             i = int(np.argmax(~np.isfinite(col)))
-            t = float(times[i])
-            raise DivergenceError(
-                f"{source}: diverged at t = {t:.6g} s: {name} is {col[i]}", t=t, reason=f"{name} not finite"
-            )
+            if first is None or i < first[0]:
+                first = (i, name, col[i])
+    if first is not None:
+        i, name, value = first
+        t = float(times[i])
+        raise DivergenceError(
+            f"{source}: diverged at t = {t:.6g} s: {name} is {value}", t=t, reason=f"{name} not finite"
+        )
 
 
 def simulate_with_fmpy(
