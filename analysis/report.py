@@ -208,6 +208,21 @@ _ROBOT_DISTURBANCE = 0.1
 _MARGIN_KEYS = ("gain_margin", "phase_margin_deg", "delay_margin_s", "Ms", "Mt", "bandwidth_rad_s")
 
 
+def _tracking_verdict(verdict: str, abscissa: float) -> tuple[str, str]:
+    """The reason and the first line of the robot report from its tracking loop's verdict."""
+    if verdict == "stable":
+        reason = f"slowest pole {abscissa:.4g} (time constant {-1.0 / abscissa:.4g} s)"
+        return f"stable: {reason}", f"Stable closed tracking loop (robot): {reason}"
+    if verdict == "marginal":
+        reason = f"poles on the imaginary axis (spectral abscissa {abscissa:.3g})"
+        return f"marginally stable: {reason}", f"MARGINALLY STABLE closed tracking loop (robot): {reason}"
+    reason = f"a pole at real part {abscissa:.4g} in the right half-plane"
+    return (
+        f"unstable: {reason}",
+        f"UNSTABLE closed tracking loop (robot): {reason}",
+    )
+
+
 def _headline(data: ReportData, analysed: ESOGains) -> None:
     """The verdict, the ESO gains and the velocity-loop margins at the top of the report."""
     verdict = data.summary["tracking_loop"]["analysed ESO"]["verdict"]
@@ -226,6 +241,10 @@ def _headline(data: ReportData, analysed: ESOGains) -> None:
         }
     )
     tl = data.summary["tracking_loop"]["analysed ESO"]
+    # the first line states the verdict ``stable`` and ``verdict`` carry: the full tracking
+    # loop's (the common part's line, on the velocity loops with the pose frozen, is kept beside)
+    data.summary["velocity_loops_first_line"] = data.summary["first_line"]
+    data.summary["reason"], data.summary["first_line"] = _tracking_verdict(verdict, tl["spectral_abscissa"])
     data.context["headline"] = {
         "verdict": verdict,
         "abscissa": _fmt(tl["spectral_abscissa"]),

@@ -106,9 +106,16 @@ def test_robot_summary_numbers_equal_the_functions_they_come_from(robot_data):
     )
     # the common pipeline's sections: the velocity loops' analysis (acceleration cut) and the other cuts
     common = _plain(vel.common.to_dict())
-    for key in ("channels", "closed_loop_poles", "A", "B", "C", "D", "operating_point", "reason", "states"):
+    for key in ("channels", "closed_loop_poles", "A", "B", "C", "D", "operating_point", "states"):
         assert s[key] == common[key], key
-    assert s["model"] == "robot" and s["first_line"].startswith("Stable closed loop (robot)")
+    # the first line and the reason state the verdict of `stable`: the tracking loop's
+    assert s["model"] == "robot" and s["velocity_loops_first_line"].startswith("Stable closed loop (robot)")
+    a = s["tracking_loop"]["analysed ESO"]["spectral_abscissa"]
+    assert (
+        s["first_line"]
+        == f"Stable closed tracking loop (robot): slowest pole {a:.4g} (time constant {-1 / a:.4g} s)"
+    )
+    assert s["reason"] == "stable: " + s["first_line"].split(": ", 1)[1]
     assert s["cuts"] == {
         "velocity, torque cut": _plain(loops["velocity_torque"].common.to_dict()),
         "full loop, acceleration cut": _plain(loops["tracking_acceleration"].common.to_dict()),
@@ -141,3 +148,15 @@ def test_robot_report_is_the_common_report_with_the_robot_sections(robot_data):
     assert [h.split(" ")[0] for h in heads[6:]] == ["6.", "7.", "8."]
     assert "Recommended choice" in html and "Not available" not in html
     assert html.split("<body>", 1)[1].strip().startswith('<p id="verdict"')
+
+
+def test_the_robot_first_line_follows_the_tracking_loop_verdict():
+    """An unstable or marginal tracking loop says so on the first line, whatever the velocity loops say."""
+    from dmeda_ctrl.analysis.report import _tracking_verdict
+
+    reason, line = _tracking_verdict("unstable", 0.25)
+    assert line.startswith("UNSTABLE closed tracking loop (robot)") and reason.startswith("unstable: ")
+    reason, line = _tracking_verdict("marginal", 0.0)
+    assert line.startswith("MARGINALLY STABLE closed tracking loop (robot)") and reason.startswith(
+        "marginally"
+    )
