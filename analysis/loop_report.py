@@ -99,6 +99,14 @@ class LoopReport:
     cuts: dict[str, ModelLoopAnalysis] = field(default_factory=dict)
 
 
+def _bare_reason(reason: str) -> str:
+    """The reason without its leading verdict (the report says the verdict once, in front)."""
+    for prefix in ("unstable: ", "marginally stable: ", "stable: "):
+        if reason.startswith(prefix):
+            return reason[len(prefix) :]
+    return reason
+
+
 def first_line(name: str, analysis: ModelLoopAnalysis) -> str:
     """The report's first line: the verdict and its reason.
 
@@ -114,11 +122,7 @@ def first_line(name: str, analysis: ModelLoopAnalysis) -> str:
         ``"UNSTABLE closed loop (NAME): … — simulations marked diverged"``,
         ``"MARGINALLY STABLE closed loop (NAME): …"`` or ``"Stable closed loop (NAME): …"``.
     """
-    verdict, reason = analysis.closed_loop.verdict, analysis.reason
-    for prefix in ("unstable: ", "marginally stable: ", "stable: "):
-        if reason.startswith(prefix):  # the verdict is said once, in front
-            reason = reason[len(prefix) :]
-            break
+    verdict, reason = analysis.closed_loop.verdict, _bare_reason(analysis.reason)
     if verdict == "unstable":
         return f"UNSTABLE closed loop ({name}): {reason} — simulation sections marked diverged"
     if verdict == "marginal":
@@ -240,7 +244,7 @@ def _loop_context(cuts: Mapping[str, ModelLoopAnalysis]) -> dict[str, Any]:
     ]
     return {
         "verdict": cl.verdict,
-        "reason": a.reason,
+        "reason": _bare_reason(a.reason),
         "poles": pole_text(cl.eigenvalues),
         "abscissa": fmt(cl.spectral_abscissa),
         "zeta": fmt(cl.min_damping, 3),

@@ -41,6 +41,8 @@ def test_self_contained_html_with_every_section(written):
         assert needle in html, needle
     body = html.split("<body>", 1)[1].lstrip()
     assert body.startswith('<p id="verdict"') and res.summary["first_line"] in body.splitlines()[0]
+    verdict = res.summary["verdict"]
+    assert re.search(rf">{verdict}</span>: (?!{verdict})", html)  # the verdict said once, then its reason
     assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
         "report.html",
         "summary.json",
