@@ -38,6 +38,7 @@ NATURE = {
     "FMUError": RuntimeError,
     "BenchmarkError": RuntimeError,
     "CodegenError": RuntimeError,
+    "AlgebraicLoopError": RuntimeError,
 }
 
 
