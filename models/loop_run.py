@@ -183,9 +183,7 @@ def simulate_loop(
         A non-finite or unbounded state, or a failed fixed-step check.
     """
     prep = prepare_loop_run(ml, duration, dt, setpoint=setpoint, disturbance=disturbance, options=options)
-    p = np.asarray(ml.p0, dtype=float)
-    traj = np.asarray(prep.run(prep.x0, prep.times[None, :-1], p, prep.u), dtype=float)
-    return prep.finish(traj, p)
+    return prep.simulate(np.asarray(ml.p0, dtype=float))
 
 
 @dataclass(frozen=True, eq=False)
@@ -221,6 +219,31 @@ class PreparedRun:
     bound: np.ndarray
     disturbance: InputDisturbance | None
     options: MonitorOptions
+
+    def simulate(self, p: np.ndarray) -> LoopSimulation:
+        """One run with the parameters *p*: integrate, then :meth:`finish`.
+
+        The same call as :meth:`~.sampled_loop.PreparedSampledRun.simulate`, so that a caller
+        runs a prepared continuous or sampled loop alike.
+
+        Parameters
+        ----------
+        p : ndarray (n_p,)
+            The parameter vector.
+
+        Returns
+        -------
+        LoopSimulation
+            The checked run's signals and metrics.
+
+        Raises
+        ------
+        DivergenceError
+            A non-finite or unbounded state, or a failed fixed-step check.
+        """
+        p = np.asarray(p, dtype=float)
+        traj = np.asarray(self.run(self.x0, self.times[None, :-1], p, self.u), dtype=float)
+        return self.finish(traj, p)
 
     def finish(self, traj: np.ndarray, p: np.ndarray) -> LoopSimulation:
         """Check one integrated run and compute its signals and metrics.

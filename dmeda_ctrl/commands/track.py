@@ -25,13 +25,15 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import time
 from typing import Any
 
 from ..cli import add_input_file, add_output_file, emit, nonnegative_int
 from ..config import ESOGains
-from ..errors import ConfigError, DivergenceError
+from ..errors import ConfigError
 from ..limits import check_limit
+from ..models.track_recipe import ROBOT_DURATION as _DEFAULT_DURATION
 from . import config_from_args
 from .model_options import (
     DISCRETISATIONS,
@@ -42,15 +44,10 @@ from .model_options import (
     model_from_args,
     period_settings,
 )
-from .track_model import check_period_args, run_model
-from .track_model import diverged as _diverged
+from .track_model import check_period_args, model_recipe
 from .track_model import finite as _finite
 
 HELP = "simulate closed-loop trajectory tracking (DME-DA or a baseline) and report the errors"
-
-_DEFAULT_DURATION = 30.0
-#: Most RK4 steps per sample of the robot's ``--period`` (:func:`~dmeda_ctrl.models.sampled_robot.robot_sample_function`).
-_MAX_ROBOT_SUBSTEPS = 10_000
 
 #: The robot's ``--disturbance`` when none is given (another model's default: no disturbance).
 _ROBOT_DISTURBANCE = "constant"
@@ -261,147 +258,17 @@ def _config(args: argparse.Namespace):
     return dataclasses.replace(config, eso=eso)
 
 
-def _text(payload: dict) -> str:
-    def fmt(v):
-        return "n/a" if v is None else f"{v:.6g}"
+def _options(args: argparse.Namespace):
+    """The robot's closed-loop options of the arguments."""
+    from ..models.tracking_loop import ClosedLoopOptions
 
-    return "\n".join(
-        [
-            f"tracking {payload['reference']} with {payload['controller']} for {payload['duration']:g} s "
-            f"(disturbance {payload['disturbance']}, ESO β1={payload['eso_beta1']:g} β2={payload['eso_beta2']:g})",
-            f"position error max       {fmt(payload['position_error_max'])} m",
-            f"position error rms       {fmt(payload['position_error_rms'])} m",
-            f"steady position err max  {fmt(payload['steady_position_error_max'])} m (t >= 5 s)",
-            f"disturbance est. err max {fmt(payload['disturbance_estimate_error_max'])} m/s² (outside edge windows)",
-            f"overshoot                {fmt(payload['overshoot_percent'])} %",
-        ]
-        + (
-            [
-                f"discrete DME-DA: {payload['discretisation']} {payload['form']} ESO at T = "
-                f"{payload['period']:g} s, delay {payload['delay_samples']} samples (reported per sample)"
-            ]
-            if payload.get("period") is not None
-            else []
-        )
-        + ([f"plot: {payload['plot']}"] if payload.get("plot") else [])
-    )
-
-
-def _controller_estimate_metrics(loop, result) -> dict:
-    """For a baseline (no ESO compensation): score its own implied disturbance estimate.
-
-    ``disturbance_estimate_error_*`` then describe the controller's estimate (as in the
-    paper's Fig. 10); the ESO that runs alongside is reported as ``eso_disturbance_estimate_error_*``.
-    """
-    if loop.controller.uses_eso:
-        return {}
-    from ..models.baselines import controller_disturbance_estimate
-    from ..models.metrics import tracking_metrics
-
-    estimate = controller_disturbance_estimate(loop, result)
-    if estimate is result.z2:
-        return {}
-    edges = loop.disturbance.profile.edges_until(result.t[-1])
-    own = tracking_metrics(
-        result.t,
-        result.states[:, :5],
-        result.refs,
-        z2=estimate,
-        xt=result.xt,
-        edges=edges,
-        commands=result.commands,
-    ).to_dict()
-    keys = ("disturbance_estimate_error_max", "disturbance_estimate_error_rms")
-    out = {f"eso_{k}": result.metrics.to_dict()[k] for k in keys}
-    out.update({k: own[k] for k in keys})
-    return out
-
-
-def _problem(args: argparse.Namespace):
-    """Config, reference and duration from the arguments (cheap; before any simulation work)."""
-    from ..models.reference import reference_from_spec
-
-    config = _config(args)
-    reference = reference_from_spec(args.reference, span=args.duration)  # only the samples the run needs
-    duration = args.duration
-    if duration is None:
-        duration = reference.duration if reference.duration else _DEFAULT_DURATION
-    return config, reference, float(duration)
-
-
-def _loop(args: argparse.Namespace, config, reference):
-    """The closed loop of the arguments."""
-    from ..models.disturbance import disturbance_from_spec
-    from ..models.tracking_loop import ClosedLoopOptions, closed_loop
-    from ..models.velocity import get_velocity_controller
-
-    controller = get_velocity_controller(args.controller, config)
-    options = ClosedLoopOptions(
+    return ClosedLoopOptions(
         torque_limit=args.torque_limit,
         delay=args.delay,
         noise=args.noise,
         use_eso=not args.no_eso,
         delay_signal=args.delay_signal or "torque",
     )
-    return closed_loop(config, reference, disturbance_from_spec(args.disturbance), controller, options)
-
-
-def _settings(args: argparse.Namespace, config, reference, duration: float) -> dict:
-    return dict(
-        controller=args.controller,
-        reference=reference.name,
-        disturbance=args.disturbance,
-        duration=duration,
-        dt=args.dt,
-        method=args.method,
-        seed=args.seed,
-        noise=args.noise,
-        delay_signal=args.delay_signal or "torque",
-        eso_beta1=config.eso.beta1,
-        eso_beta2=config.eso.beta2,
-        use_eso=not args.no_eso,
-        initial_offset=args.initial_offset,
-    )
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run the tracking simulation and report the metrics.
-
-    A diverged run (:class:`~dmeda_ctrl.errors.DivergenceError`) exits 1 with one line on
-    stderr, writes no plot or CSV, and with ``--json`` still prints one JSON object
-    (``"diverged": true``, the reason and the time).  ``--model`` other than ``robot``
-    runs :func:`_run_model`.
-    """
-    if not is_robot_args(args):
-        return run_model(args)
-    if getattr(args, "setpoint", None) is not None:
-        raise ConfigError("--setpoint is an option of a --model loop; the robot follows --reference")
-    check_period_args(args)
-    if args.period is not None:
-        return _run_robot_sampled(args)
-    args.method = args.method or "rk4"
-    if args.disturbance is None:
-        args.disturbance = _ROBOT_DISTURBANCE
-    _check_args(args)
-    from ..models.simulation import check_run, simulate
-
-    start = time.perf_counter()
-    config, reference, duration = _problem(args)
-    check_run(duration, args.dt, args.method, args.delay)
-    loop = _loop(args, config, reference)
-    settings = _settings(args, config, reference, duration)
-    try:
-        result = simulate(
-            loop, duration, dt=args.dt, method=args.method, seed=args.seed, initial_offset=args.initial_offset
-        )
-    except DivergenceError as exc:
-        return _diverged(args, settings, exc, start)
-    payload: dict[str, Any] = dict(result.metrics.to_dict())
-    payload.update(_controller_estimate_metrics(loop, result))
-    payload.update(
-        settings, diverged=False, delay=result.meta.get("delay", 0.0), compiled=result.meta.get("compiled")
-    )
-    return _write_robot_outputs(args, result, payload, start)
 
 
 def _check_robot_period_args(args: argparse.Namespace) -> None:
@@ -421,59 +288,68 @@ def _check_robot_period_args(args: argparse.Namespace) -> None:
             raise ConfigError(f"{name} is not an option of --period ({why})")
 
 
-def _run_robot_sampled(args: argparse.Namespace) -> int:
-    """The robot's ``track --period``: the discrete DME-DA held on the continuous plant."""
-    from ..models.discrete_robot import discretise_dme_da
-    from ..models.sampled_loop import samples_per_period
-    from ..models.sampled_robot import sampled_robot_result, simulate_sampled_robot
+def robot_recipe(args: argparse.Namespace) -> Any:
+    """The robot's recipe: its options checked and mapped onto :func:`~dmeda_ctrl.models.track_recipe.robot_track`.
 
-    _check_robot_period_args(args)
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command's arguments.
+
+    Returns
+    -------
+    RobotTrack
+        Continuous, or with ``--period`` the discrete DME-DA.
+    """
+    from ..models.track_recipe import robot_track
+
+    if getattr(args, "setpoint", None) is not None:
+        raise ConfigError("--setpoint is an option of a --model loop; the robot follows --reference")
+    check_period_args(args)
+    sampled: dict[str, Any] = {}
+    if args.period is not None:
+        _check_robot_period_args(args)
+        sampled = period_settings(args)
+        args.method = "rk4"  # the plant's integrator, for the shared checks and settings
+    args.method = args.method or "rk4"
     if args.disturbance is None:
         args.disturbance = _ROBOT_DISTURBANCE
-    sampled = period_settings(args)
-    method = sampled["discretisation"]
-    args.method = "rk4"  # the plant's integrator, for the shared checks and settings
     _check_args(args)
-    start = time.perf_counter()
-    config, reference, duration = _problem(args)
-    substeps = samples_per_period(args.period, args.dt)
-    if substeps > _MAX_ROBOT_SUBSTEPS:  # the robot's sample unrolls its RK4 steps
-        raise ConfigError(
-            f"--period {args.period:g} s is {substeps} steps of --dt {args.dt:g} s; the robot's sampled "
-            f"run takes at most {_MAX_ROBOT_SUBSTEPS} per sample (use a larger --dt)"
-        )
-    loop = _loop(args, config, reference)
-    settings = _settings(args, config, reference, duration)
-    settings.update(sampled, torque_limit=args.torque_limit)
-    ctrl = discretise_dme_da(
-        args.period,
-        method,
-        settings["form"],
-        config=config,
-        torque_limit=args.torque_limit,
-        delay_samples=settings["delay_samples"],
+    return robot_track(
+        _config(args),
+        args.reference,
+        args.controller,
+        args.disturbance,
+        _options(args),
+        duration=args.duration,
+        dt=args.dt,
+        method=args.method,
+        seed=args.seed,
+        initial_offset=args.initial_offset,
+        **sampled,
     )
-    try:
-        run = simulate_sampled_robot(loop, ctrl, duration, substeps=substeps, x0=loop.x0(args.initial_offset))
-    except DivergenceError as exc:
-        if not ctrl.observer.is_stable:
-            hint = f"the discrete ESO is unstable ({method} at --period {args.period:g} s): try --method zoh"
-            exc = DivergenceError(f"{exc}; {hint}", exc.t, exc.reason)
-        return _diverged(args, settings, exc, start)
-    result = sampled_robot_result(loop, ctrl, run, dict(settings))
-    payload: dict[str, Any] = dict(result.metrics.to_dict(), **settings, diverged=False)
-    payload["observer_stable"] = bool(ctrl.observer.is_stable)
-    return _write_robot_outputs(args, result, payload, start)
 
 
-def _write_robot_outputs(args: argparse.Namespace, result: Any, payload: dict, start: float) -> int:
-    """The robot track's figure, CSV and report."""
-    if args.plot:
-        result.plot(args.plot)
-        payload["plot"] = str(args.plot)
-    if args.csv:
-        result.save_csv(args.csv)
-        payload["csv"] = str(args.csv)
+def run(args: argparse.Namespace) -> int:
+    """Track: one sequence for every model (options → recipe → run → files and report).
+
+    The recipe is the robot's (:func:`robot_recipe`) or a ``--model`` loop's
+    (:func:`~dmeda_ctrl.commands.track_model.model_recipe`); bad input raises while it is
+    built, before any simulation (exit 2).  A diverged run
+    (:class:`~dmeda_ctrl.errors.DivergenceError`) exits 1 with one line on stderr, writes no
+    plot or CSV, and with ``--json`` still prints one JSON object (``"diverged": true``, the
+    reason and the time).
+    """
+    start = time.perf_counter()
+    recipe = robot_recipe(args) if is_robot_args(args) else model_recipe(args)
+    result = recipe.run()
+    if result.diverged:
+        failed = dict(result.to_dict(), wall_time_s=time.perf_counter() - start)
+        if args.json:
+            emit(args, failed)
+        sys.stderr.write(f"dmeda track: error: {result.error}\n")
+        return 1
+    payload: dict[str, Any] = dict(result.to_dict(), **result.write(plot=args.plot, csv=args.csv))
     payload["wall_time_s"] = time.perf_counter() - start
-    emit(args, payload, lambda: _text(payload))
+    emit(args, payload, lambda: result.text(payload))
     return 0

@@ -1,28 +1,23 @@
-"""``dmeda track --model``: a loop's step response with a disturbance, continuous or sampled.
+"""``dmeda track --model``: the options of a loop's step response mapped onto its track recipe.
 
-The ``--model`` half of :mod:`~dmeda_ctrl.commands.track` (which runs the robot) and the
-pieces both halves share: the checks of ``--period`` and its options, and the report of a
-diverged run.  With ``--period T`` the loop's ADRC controller runs in discrete time
-(:func:`dmeda_ctrl.models.sampled_loop.simulate_sampled_loop`), otherwise in continuous time
-(:func:`dmeda_ctrl.models.loop_run.simulate_loop`); both give the same report, CSV and plot.
+:mod:`~dmeda_ctrl.commands.track` runs one sequence for every model (options → recipe →
+run → files and report, :mod:`dmeda_ctrl.models.track_recipe`); this module holds the
+``--model`` recipe's checks and mapping (:func:`model_recipe` →
+:func:`~dmeda_ctrl.models.track_recipe.loop_track`) and the checks both recipes (and other
+commands) share: finite options, ``--period`` and its options.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import sys
-import time
 from typing import Any
 
-from ..cli import emit
-from ..errors import ConfigError, DivergenceError
+from ..errors import ConfigError
+from ..models.track_recipe import LOOP_DURATION
 from .model_options import DISCRETISATIONS, check_robot_options, model_from_args, period_settings
 
-__all__ = ["DISCRETISATIONS", "check_period_args", "diverged", "finite", "run_model"]
-
-#: Simulated time of a ``--model`` loop without ``--duration`` [s].
-_DEFAULT_MODEL_DURATION = 10.0
+__all__ = ["DISCRETISATIONS", "check_period_args", "finite", "model_recipe"]
 
 
 def finite(name: str, value: float | None, low: float | None = None, strict: bool = False) -> None:
@@ -50,33 +45,6 @@ def finite(name: str, value: float | None, low: float | None = None, strict: boo
         raise ConfigError(f"{name} must be finite, got {value!r}")
     if low is not None and (value <= low if strict else value < low):
         raise ConfigError(f"{name} must be {'>' if strict else '>='} {low:g}, got {value!r}")
-
-
-def diverged(args: argparse.Namespace, settings: dict, exc: DivergenceError, start: float) -> int:
-    """Exit 1 for a diverged run: one line on stderr, the JSON (``"diverged": true``), no files.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The command's arguments (``--json``).
-    settings : dict
-        The run's settings, reported with the failure.
-    exc : DivergenceError
-        The failure.
-    start : float
-        ``time.perf_counter()`` at the start of the run.
-
-    Returns
-    -------
-    int
-        1.
-    """
-    failed = dict(settings, diverged=True, reason=exc.reason, diverged_at_s=exc.t, error=str(exc))
-    failed["wall_time_s"] = time.perf_counter() - start
-    if getattr(args, "json", False):
-        emit(args, failed)
-    sys.stderr.write(f"dmeda track: error: {exc}\n")
-    return 1
 
 
 def check_period_args(args: argparse.Namespace) -> None:
@@ -120,39 +88,11 @@ def _check_model_args(args: argparse.Namespace) -> float:
     finite("--duration", args.duration, 0.0, strict=True)
     finite("--dt", args.dt, 0.0, strict=True)
     finite("--setpoint", args.setpoint)
-    return _DEFAULT_MODEL_DURATION if args.duration is None else float(args.duration)
+    return LOOP_DURATION if args.duration is None else float(args.duration)
 
 
-def _model_text(payload: dict) -> str:
-    def fmt(key: str, unit: str = "") -> str:
-        v = payload.get(key)
-        return "n/a" if v is None else f"{v:.6g}{unit}"
-
-    head = (
-        f"{payload['model']}: {payload['output']} to set-point {payload['setpoint']:g} for "
-        f"{payload['duration']:g} s (disturbance {payload['disturbance'] or 'none'})"
-    )
-    lines = [
-        head,
-        f"rise time          {fmt('rise_time_s', ' s')}",
-        f"settling time (2%) {fmt('settling_time_s', ' s')}",
-        f"overshoot          {fmt('overshoot_percent', ' %')}",
-        f"IAE / ITAE         {fmt('iae')} / {fmt('itae')}",
-        f"control effort     {fmt('control_effort')} (peak {fmt('control_peak')})",
-        f"estimation error   {fmt('estimation_error_max')} (peak, total disturbance)",
-    ]
-    if payload.get("period") is not None:
-        lines.insert(
-            1,
-            f"discrete controller: {payload['discretisation']} {payload['form']} observer at T = "
-            f"{payload['period']:g} s, delay {payload['delay_samples']} samples "
-            f"(largest observer |pole| {payload['observer_poles_max']:.4g})",
-        )
-    return "\n".join(lines + [f"{k}: {payload[k]}" for k in ("plot", "csv") if payload.get(k)])
-
-
-def run_model(args: argparse.Namespace) -> int:
-    """``track --model``: the loop's step response with a disturbance, continuous or at ``--period``.
+def model_recipe(args: argparse.Namespace) -> Any:
+    """``track --model``'s recipe: the loop's step response with a disturbance, continuous or at ``--period``.
 
     Parameters
     ----------
@@ -161,46 +101,17 @@ def run_model(args: argparse.Namespace) -> int:
 
     Returns
     -------
-    int
-        0, or 1 for a diverged run (its JSON, no files).
+    LoopTrack
+        :func:`~dmeda_ctrl.models.track_recipe.loop_track` of the resolved loop.
     """
-    from ..models.loop_run import InputDisturbance, simulate_loop
-    from ..models.sampled_loop import simulate_sampled_loop
+    from ..models.loop_run import InputDisturbance
+    from ..models.track_recipe import loop_track
 
     duration = _check_model_args(args)
-    given = args.disturbance not in (None, "none")
-    disturbance = InputDisturbance.parse(args.disturbance) if given else None
-    start = time.perf_counter()
+    if args.disturbance not in (None, "none"):
+        InputDisturbance.parse(args.disturbance)  # a malformed one: one line, before the model resolves
     ml = model_from_args(args)
-    settings = dict(
-        model=ml.name, setpoint=args.setpoint, disturbance=args.disturbance, duration=duration, dt=args.dt
+    sampled = period_settings(args) if args.period is not None else {}
+    return loop_track(
+        ml, duration=duration, dt=args.dt, setpoint=args.setpoint, disturbance=args.disturbance, **sampled
     )
-    if args.period is not None:
-        settings.update(period_settings(args))
-    try:
-        if args.period is None:
-            result = simulate_loop(ml, duration, args.dt, setpoint=args.setpoint, disturbance=disturbance)
-        else:
-            result = simulate_sampled_loop(
-                ml,
-                duration,
-                args.dt,
-                args.period,
-                method=settings["discretisation"],
-                form=settings["form"],
-                delay_samples=settings["delay_samples"],
-                setpoint=args.setpoint,
-                disturbance=disturbance,
-            )
-    except DivergenceError as exc:
-        return diverged(args, settings, exc, start)
-    payload: dict[str, Any] = dict(result.to_dict(), diverged=False)
-    if args.plot:
-        result.plot(args.plot)
-        payload["plot"] = str(args.plot)
-    if args.csv:
-        result.save_csv(args.csv)
-        payload["csv"] = str(args.csv)
-    payload["wall_time_s"] = time.perf_counter() - start
-    emit(args, payload, lambda: _model_text(payload))
-    return 0
