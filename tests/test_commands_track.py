@@ -469,3 +469,64 @@ def test_track_robot_period_unstable_euler_eso_exits_1_without_files(cli, tmp_pa
     err = proc.stderr.strip().splitlines()
     assert len(err) == 1 and "the discrete ESO is unstable (euler at --period 0.06 s)" in err[0]
     assert not csv.exists()
+
+
+def _library_run(case: str, tmp_path):
+    """The run of *case* by the library functions ``track`` comes from, and its CSV written by them."""
+    from dmeda_ctrl.config import default_config
+    from dmeda_ctrl.models.discrete_robot import discretise_dme_da
+    from dmeda_ctrl.models.entry import resolve_model
+    from dmeda_ctrl.models.loop_run import InputDisturbance, simulate_loop
+    from dmeda_ctrl.models.sampled_loop import simulate_sampled_loop
+    from dmeda_ctrl.models.sampled_robot import sampled_robot_result, simulate_sampled_robot
+    from dmeda_ctrl.models.simulation import simulate
+    from dmeda_ctrl.models.tracking_loop import closed_loop
+
+    if case.startswith("robot"):
+        loop = closed_loop(default_config(), "line", "square", "dme-da")
+        if case == "robot":
+            res = simulate(loop, 2.0, dt=2e-3, method="rk4", seed=0, initial_offset=0.2)
+        else:
+            ctrl = discretise_dme_da(4e-3, "tustin", config=loop.config)
+            run = simulate_sampled_robot(loop, ctrl, 2.0, substeps=2, x0=loop.x0(0.2))
+            res = sampled_robot_result(loop, ctrl, run, {})
+        metrics = res.metrics.to_dict()
+    else:
+        ml, dist = resolve_model("dcmotor"), InputDisturbance.parse("V:square:0.5:0.4")
+        if case == "model":
+            res = simulate_loop(ml, 1.0, 1e-3, setpoint=1.0, disturbance=dist)
+        else:
+            res = simulate_sampled_loop(ml, 1.0, 1e-3, 5e-3, method="tustin", setpoint=1.0, disturbance=dist)
+        metrics = res.to_dict()
+    res.save_csv(tmp_path / "library.csv")
+    return metrics, (tmp_path / "library.csv").read_bytes()
+
+
+@pytest.mark.parametrize("case", ["robot", "robot-period", "model", "model-period"])
+def test_track_outputs_are_the_library_functions_outputs_byte_for_byte(cli, tmp_path, case):
+    """The command adds nothing to the numbers: its CSV is byte for byte the CSV of the library's
+    result (simulate / simulate_sampled_robot / simulate_loop / simulate_sampled_loop, written by
+    their own save_csv) and its JSON holds the library's metrics exactly (JSON floats round-trip)."""
+    from dmeda_ctrl.io import dumps_json
+
+    given = {
+        "robot": ["--reference", "line", "--disturbance", "square", "--duration", "2", "--dt", "2e-3"],
+        "model": ["--model", "dcmotor", "--setpoint", "1", "--disturbance", "V:square:0.5:0.4"],
+    }
+    args = given[case.split("-")[0]]
+    if case == "robot-period":
+        args = [*args, "--period", "4e-3", "--method", "tustin"]
+    if case == "model-period":
+        args = [*args, "--period", "5e-3", "--method", "tustin"]
+    if case.startswith("robot"):
+        args = [*args, "--initial-offset", "0.2"]
+    else:
+        args = [*args, "--duration", "1"]
+    csv = tmp_path / "track.csv"
+    proc = cli("track", *args, "--csv", str(csv), "--json")
+    assert proc.returncode == 0, proc.stderr
+    metrics, library_csv = _library_run(case, tmp_path)
+    assert csv.read_bytes() == library_csv
+    data = json.loads(proc.stdout)
+    assert {k: data[k] for k in metrics} == json.loads(dumps_json(metrics))
+    assert data["diverged"] is False and data["csv"] == str(csv)

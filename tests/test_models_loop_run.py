@@ -180,3 +180,24 @@ def test_a_loop_that_is_not_adrc_runs_by_the_protocol():
     np.testing.assert_allclose(res.command, 5.0 * (1.0 - res.states[:, 0]), rtol=0, atol=1e-12)
     with pytest.raises(ModelError, match="needs the loop's states to have a 'plant' group"):
         simulate_loop(ml, 1.0, 1e-2, disturbance=InputDisturbance.parse("F:step:1"))
+
+
+def test_prepared_run_simulates_any_parameter_vector_as_simulate_loop_does():
+    """PreparedRun.simulate(p) is simulate_loop of the loop with p as its parameters (bitwise:
+    the same compiled integrator and checks), and the parameters do reach the plant."""
+    import dataclasses
+
+    from dmeda_ctrl.models.loop_run import prepare_loop_run
+
+    ml, dist = _msd(), InputDisturbance.parse("load:step:0.1")
+    prep = prepare_loop_run(ml, 2.0, 2e-3, setpoint=1.0, disturbance=dist)
+    heavy = np.array([2.0 * M, C, K])
+    a = prep.simulate(heavy)
+    b = simulate_loop(dataclasses.replace(ml, p0=heavy), 2.0, 2e-3, setpoint=1.0, disturbance=dist)
+    np.testing.assert_array_equal(a.states, b.states)
+    assert a.to_dict() == b.to_dict()
+    nominal = prep.simulate(ml.p0)
+    np.testing.assert_array_equal(
+        nominal.states, simulate_loop(ml, 2.0, 2e-3, setpoint=1.0, disturbance=dist).states
+    )
+    assert np.abs(a.states[:, 0] - nominal.states[:, 0]).max() > 1e-2  # a twice heavier cart
