@@ -23,7 +23,7 @@ ESO's stability hint) are additions of :class:`RobotTrack`, not another pipeline
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -61,18 +61,18 @@ class TrackResult:
     report : dict
         The JSON object of the run (metrics and settings, ``"diverged"``; a diverged run:
         its settings, ``reason``, ``diverged_at_s`` and ``error``).
+    summary : callable
+        ``summary(payload) -> str``: the text report of a JSON object of this run.
     run : SimulationResult or LoopSimulation or None
         The run's signals (None for a diverged run).
     error : DivergenceError or None
         The failure of a diverged run.
-    summary : callable
-        ``summary(payload) -> str``: the text report of a JSON object of this run.
     """
 
     report: dict[str, Any]
+    summary: Callable[[dict[str, Any]], str]
     run: Any = None
     error: DivergenceError | None = None
-    summary: Callable[[dict[str, Any]], str] = field(default=lambda payload: "")
 
     @property
     def diverged(self) -> bool:
@@ -85,6 +85,7 @@ class TrackResult:
         Returns
         -------
         dict
+            Metrics and settings (or the failure), ready for :func:`~dmeda_ctrl.io.dumps_json`.
         """
         return dict(self.report)
 
@@ -149,6 +150,7 @@ class TrackResult:
         Returns
         -------
         str
+            The lines of the text report (metrics, settings, the files written).
         """
         return self.summary(self.to_dict() if payload is None else payload)
 
@@ -162,13 +164,19 @@ class TrackRecipe(Protocol):
         ...
 
     def run(self) -> TrackResult:
-        """Simulate: a :class:`TrackResult` (a diverged run is a result with ``diverged``)."""
+        """Simulate once.
+
+        Returns
+        -------
+        TrackResult
+            The checked run, or its failure (``diverged``, no signals).
+        """
         ...
 
 
 def _failed(settings: dict[str, Any], exc: DivergenceError, summary: Callable) -> TrackResult:
     report = dict(settings, diverged=True, reason=exc.reason, diverged_at_s=exc.t, error=str(exc))
-    return TrackResult(report, None, exc, summary)
+    return TrackResult(report, summary, None, exc)
 
 
 def _fmt(value: float | None) -> str:
@@ -187,6 +195,7 @@ def robot_summary(payload: dict[str, Any]) -> str:
     Returns
     -------
     str
+        The lines of the text report.
     """
     lines = [
         f"tracking {payload['reference']} with {payload['controller']} for {payload['duration']:g} s "
@@ -312,7 +321,7 @@ class RobotTrack:
             delay=result.meta.get("delay", 0.0),
             compiled=result.meta.get("compiled"),
         )
-        return TrackResult(report, result, None, robot_summary)
+        return TrackResult(report, robot_summary, result)
 
     def _run_sampled(self) -> TrackResult:
         from .sampled_robot import sampled_robot_result, simulate_sampled_robot
@@ -334,7 +343,7 @@ class RobotTrack:
         result = sampled_robot_result(loop, ctrl, run, dict(self.settings))
         report: dict[str, Any] = dict(result.metrics.to_dict(), **self.settings, diverged=False)
         report["observer_stable"] = bool(ctrl.observer.is_stable)
-        return TrackResult(report, result, None, robot_summary)
+        return TrackResult(report, robot_summary, result)
 
 
 def robot_track(
@@ -388,6 +397,7 @@ def robot_track(
     Returns
     -------
     RobotTrack
+        The closed loop (and discrete controller) built and checked, ready to :meth:`~RobotTrack.run`.
 
     Raises
     ------
@@ -469,6 +479,7 @@ def loop_summary(payload: dict[str, Any]) -> str:
     Returns
     -------
     str
+        The lines of the text report.
     """
 
     def fmt(key: str, unit: str = "") -> str:
@@ -528,7 +539,7 @@ class LoopTrack:
             result = self.prepared.simulate(np.asarray(self.ml.p0, dtype=float))
         except DivergenceError as exc:
             return _failed(self.settings, exc, loop_summary)
-        return TrackResult(dict(result.to_dict(), diverged=False), result, None, loop_summary)
+        return TrackResult(dict(result.to_dict(), diverged=False), loop_summary, result)
 
 
 def loop_track(
@@ -568,6 +579,7 @@ def loop_track(
     Returns
     -------
     LoopTrack
+        The run compiled and checked, ready to :meth:`~LoopTrack.run`.
 
     Raises
     ------
