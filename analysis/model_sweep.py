@@ -17,6 +17,7 @@ the continuous plant (:func:`~dmeda_ctrl.models.sampled_loop.simulate_sampled_lo
 from __future__ import annotations
 
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -112,6 +113,8 @@ class ModelLoopSpec:
         "estimation_error_max",
     )
     default_metric: ClassVar[str] = "iae"
+    #: The metrics of the study's text summary (besides ``--metric``).
+    summary_metrics: ClassVar[tuple[str, ...]] = ("iae", "overshoot_percent", "settling_time_s")
 
     def input_disturbance(self) -> InputDisturbance | None:
         """The parsed :attr:`disturbance`.
@@ -202,7 +205,7 @@ class ModelLoopSpec:
             **self.sampled(),
         )
 
-    def check_runs(self, duration: float, dt: float) -> None:
+    def check_runs(self, duration: float, dt: float, varied: Sequence[str] = ()) -> None:
         """Refuse runs that cannot start, before any work: bad times, the ``samples`` limit,
         a disturbance on an input the loop does not have (the run is built, not integrated).
 
@@ -210,6 +213,9 @@ class ModelLoopSpec:
         ----------
         duration, dt : float
             The study's times [s].
+        varied : sequence of str
+            The varied parameters (:meth:`LoopRecipe.check_runs`): any of a model loop's may
+            vary, also with a period (its discrete controller has no parameters of its own).
 
         Raises
         ------

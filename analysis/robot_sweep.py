@@ -87,6 +87,8 @@ class LoopSpec:
         "overshoot_percent",
     )
     default_metric: ClassVar[str] = "position_error_max"
+    #: The metrics of the study's text summary (besides ``--metric``).
+    summary_metrics: ClassVar[tuple[str, ...]] = ("position_error_max", "steady_position_error_max")
 
     def run_batch(
         self,

@@ -20,6 +20,7 @@ import difflib
 import os
 import threading
 import time
+from collections.abc import Sequence
 from concurrent.futures import FIRST_EXCEPTION, Future, ThreadPoolExecutor, wait
 from typing import Any, Protocol
 
@@ -111,6 +112,23 @@ class LoopRecipe(Protocol):
         -------
         dict
             Names and values of the recipe's settings (JSON-ready).
+        """
+        ...
+
+    @property
+    def summary_metrics(self) -> tuple[str, ...]:
+        """The metrics of the study's text summary (besides the ranking metric)."""
+        ...
+
+    def check_runs(self, duration: float, dt: float, varied: Sequence[str] = ()) -> None:
+        """Refuse runs that cannot start (times, limits, the varied parameters), before any work.
+
+        Parameters
+        ----------
+        duration, dt : float
+            The study's times [s].
+        varied : sequence of str
+            The names of the varied parameters.
         """
         ...
 

@@ -401,3 +401,27 @@ def test_the_robots_sampled_sweep_bad_input_exits_2(cli, tmp_path, extra, messag
     err = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(err) == 1 and message in err[0], proc.stderr
     assert not (tmp_path / "x").exists()
+
+
+def test_sweep_checks_the_scenario_as_track_does(cli, tmp_path):
+    """The robot's and a loop's --setpoint/--disturbance checks are track's (one shared check)."""
+    out = tmp_path / "x"
+    cases = [
+        (
+            ["mass=normal(20,2)", "--disturbance", "sqaure"],
+            "unknown disturbance 'sqaure'; did you mean 'square'?",
+        ),
+        (["mass=normal(20,2)", "--setpoint", "1"], "--setpoint is an option of a --model loop"),
+        (["--model", "cartpole", "M=uniform(0.8,1.2)", "--setpoint", "inf"], "--setpoint must be finite"),
+        (
+            ["--model", "cartpole", "M=uniform(0.8,1.2)", "--disturbance", "F:square:1"],
+            "a square needs a period",
+        ),
+    ]
+    for extra, message in cases:
+        for command in ("sweep", "track"):
+            args = [a for a in extra if "=" not in a] if command == "track" else [*extra, "--out", str(out)]
+            proc = cli(command, *args, "--duration", "1")
+            err = proc.stderr.strip().splitlines()
+            assert proc.returncode == 2 and len(err) == 1 and message in err[0], (command, extra, proc.stderr)
+        assert not out.exists()

@@ -22,7 +22,7 @@ import math
 from typing import Any
 
 from ..cli import finite_float, nonnegative_int, positive_float
-from ..errors import ModelError
+from ..errors import ConfigError, ModelError
 from ..models.discrete import FORMS as DISCRETE_FORMS
 from ..models.discrete import METHODS
 from ..models.entry import ModelLoop, model_names, resolve_model
@@ -43,6 +43,11 @@ __all__ = [
     "is_robot_args",
     "RobotOption",
     "check_robot_options",
+    "ROBOT_DISTURBANCE",
+    "check_loop_scenario",
+    "check_period_args",
+    "check_robot_scenario",
+    "finite",
 ]
 
 
@@ -52,6 +57,10 @@ DEFAULT_DISCRETISATION = "zoh"
 #: ``--form`` values of the discrete observer, and the default.
 FORMS = DISCRETE_FORMS
 DEFAULT_FORM = "predictive"
+
+
+#: The robot's ``--disturbance`` when none is given (a ``--model`` loop's default: no disturbance).
+ROBOT_DISTURBANCE = "constant"
 
 
 class RobotOption(argparse.Action):
@@ -144,7 +153,7 @@ def add_period_arguments(
     The one definition every command uses (``track``, ``sweep``, ``codegen``, ``analyse loop``,
     ``analyse sampling``, ``fmu export``, ``fmu cosim``): the same names, types and help, and
     every default ``None`` (not given), so that a command can refuse them without
-    ``--period`` (:func:`dmeda_ctrl.commands.track_model.check_period_args`);
+    ``--period`` (:func:`check_period_args`);
     :func:`period_settings` applies the defaults (:data:`DEFAULT_DISCRETISATION`,
     :data:`DEFAULT_FORM`, delay 0).  A command's own differences are the parameters.
 
@@ -220,6 +229,113 @@ def period_settings(args: argparse.Namespace) -> dict[str, Any]:
         "form": getattr(args, "form", None) or DEFAULT_FORM,
         "delay_samples": getattr(args, "delay_samples", None) or 0,
     }
+
+
+def finite(name: str, value: float | None, low: float | None = None, strict: bool = False) -> None:
+    """Refuse an option that is not finite or not above (or at least) *low*.
+
+    Parameters
+    ----------
+    name : str
+        The option (``--dt``).
+    value : float or None
+        Its value (None: not given, accepted).
+    low : float, optional
+        Lower bound.
+    strict : bool
+        ``value > low`` rather than ``value >= low``.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the option.
+    """
+    if value is None:
+        return
+    if not math.isfinite(value):
+        raise ConfigError(f"{name} must be finite, got {value!r}")
+    if low is not None and (value <= low if strict else value < low):
+        raise ConfigError(f"{name} must be {'>' if strict else '>='} {low:g}, got {value!r}")
+
+
+def check_period_args(args: argparse.Namespace) -> None:
+    """Refuse ``--form``/``--delay-samples``/a discretising ``--method`` without ``--period``,
+    and with it a period that is not > 0 or an integrator (rk4, cvodes) as the method.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command's arguments.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the option.
+    """
+    if args.period is None:
+        for name, value in (("--form", args.form), ("--delay-samples", args.delay_samples)):
+            if value is not None:
+                raise ConfigError(f"{name} is an option of the discrete controller: it needs --period T")
+        if args.method in DISCRETISATIONS:
+            raise ConfigError(f"--method {args.method} discretises the controller: it needs --period T")
+        return
+    finite("--period", args.period, 0.0, strict=True)
+    if args.method not in (None, *DISCRETISATIONS):
+        raise ConfigError(
+            f"--method {args.method} with --period: the method is the controller's discretisation "
+            f"({', '.join(DISCRETISATIONS)}); the plant runs fixed-step RK4 at --dt"
+        )
+
+
+def check_robot_scenario(args: argparse.Namespace) -> None:
+    """The robot's ``--setpoint``/``--disturbance`` (``track``, ``sweep``): refused, defaulted, checked.
+
+    The robot follows ``--reference`` (no ``--setpoint``); its ``--disturbance`` is one of
+    its own (``none``, ``constant`` — the default, set on *args* — ``square``), not a
+    ``--model`` loop's ``NAME:KIND:AMPLITUDE[:PERIOD]``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command's arguments (``disturbance`` is set to :data:`ROBOT_DISTURBANCE` if None).
+
+    Raises
+    ------
+    ConfigError
+        One line naming the option (an unknown disturbance: with "did you mean").
+    """
+    from ..models.disturbance import disturbance_from_spec
+
+    if getattr(args, "setpoint", None) is not None:
+        raise ConfigError("--setpoint is an option of a --model loop; the robot follows --reference")
+    if args.disturbance is None:
+        args.disturbance = ROBOT_DISTURBANCE
+    if ":" in str(args.disturbance):
+        raise ConfigError(
+            f"--disturbance {args.disturbance}: NAME:KIND:AMPLITUDE[:PERIOD] is for a --model loop; "
+            "the robot's are none, constant, square"
+        )
+    disturbance_from_spec(args.disturbance)  # an unknown name: one line, before any work
+
+
+def check_loop_scenario(args: argparse.Namespace) -> None:
+    """A ``--model`` loop's ``--setpoint`` (finite) and ``--disturbance`` (parsed), before the model resolves.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command's arguments.
+
+    Raises
+    ------
+    ConfigError, ModelError
+        A set-point that is not finite, a malformed ``NAME:KIND:AMPLITUDE[:PERIOD]``.
+    """
+    from ..models.input_disturbance import InputDisturbance
+
+    finite("--setpoint", args.setpoint)
+    if args.disturbance not in (None, "none"):
+        InputDisturbance.parse(args.disturbance)
 
 
 def _pairs(items: list[str] | None, what: str) -> dict[str, float]:

@@ -24,33 +24,27 @@ keeps the design of its configuration, so only the plant's parameters may vary.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
 from ..cli import emit
 from ..errors import ConfigError
 from ..io import check_output_directory, output_directory
+from ..models.track_recipe import LOOP_DURATION, ROBOT_DURATION
 from . import config_from_args
 from .model_options import (
     RobotOption,
     add_model_arguments,
     add_period_arguments,
+    check_loop_scenario,
+    check_period_args,
     check_robot_options,
+    check_robot_scenario,
+    finite,
     is_robot_args,
     model_from_args,
     model_request,
     period_settings,
 )
-from .track_model import check_period_args
-
-#: The robot's disturbances (``--disturbance``), and its default.
-_ROBOT_DISTURBANCES = ("none", "constant", "square")
-_ROBOT_DISTURBANCE = "constant"
-#: Simulated time per run without ``--duration``: the robot's, a ``--model`` loop's [s].
-_ROBOT_DURATION = 30.0
-_MODEL_DURATION = 10.0
-#: Metrics of a ``--model`` loop's text summary (besides ``--metric``).
-_MODEL_TEXT_METRICS = ("iae", "overshoot_percent", "settling_time_s")
 
 HELP = "robustness study: Monte Carlo over parameter distributions (and a worst-case search)"
 
@@ -120,7 +114,7 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="T",
-        help=f"simulated time per run [s] (default {_ROBOT_DURATION:g} for the robot, {_MODEL_DURATION:g} for a --model)",
+        help=f"simulated time per run [s] (default {ROBOT_DURATION:g} for the robot, {LOOP_DURATION:g} for a --model)",
     )
     parser.add_argument("--dt", type=float, default=1e-3, help="fixed RK4 step [s] (default 1e-3)")
     add_period_arguments(
@@ -195,34 +189,14 @@ def _add_study_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _check(args: argparse.Namespace) -> None:
+    """The options every recipe shares (a recipe's own: :func:`_robot_spec`, :func:`_model_spec`)."""
     check_robot_options(args)
     check_period_args(args)
-    robot = is_robot_args(args)
-
-    if args.duration is None:
-        args.duration = _ROBOT_DURATION if robot else _MODEL_DURATION
-    if robot:
-        if args.disturbance is None:
-            args.disturbance = _ROBOT_DISTURBANCE
-        if args.disturbance not in _ROBOT_DISTURBANCES:
-            raise ConfigError(
-                f"--disturbance {args.disturbance}: the robot's are {', '.join(_ROBOT_DISTURBANCES)} "
-                "(NAME:KIND:AMPLITUDE[:PERIOD] is for a --model loop)"
-            )
-        if args.setpoint is not None:
-            raise ConfigError("--setpoint is an option of a --model loop; the robot follows --reference")
-    elif args.setpoint is not None and not math.isfinite(args.setpoint):
-        raise ConfigError(f"--setpoint must be finite, got {args.setpoint!r}")
-    for name in ("duration", "dt", "noise", "delay", "initial_offset"):
-        value = getattr(args, name)
-        if not math.isfinite(value):
-            raise ConfigError(f"--{name.replace('_', '-')} must be finite, got {value!r}")
-    for name in ("duration", "dt"):
-        if getattr(args, name) <= 0:
-            raise ConfigError(f"--{name} must be > 0, got {getattr(args, name)!r}")
-    for name in ("noise", "delay"):
-        if getattr(args, name) < 0:
-            raise ConfigError(f"--{name} must be >= 0, got {getattr(args, name)!r}")
+    finite("--duration", args.duration, 0.0, strict=True)
+    finite("--dt", args.dt, 0.0, strict=True)
+    finite("--noise", args.noise, 0.0)
+    finite("--delay", args.delay, 0.0)
+    finite("--initial-offset", args.initial_offset)
     if args.runs < 1:
         raise ConfigError(f"--runs must be >= 1, got {args.runs}")
     if args.worst_case < 0:
@@ -231,12 +205,14 @@ def _check(args: argparse.Namespace) -> None:
         raise ConfigError("--executor dask needs --scheduler ADDRESS")
 
 
-def _spec(args: argparse.Namespace):
-    if not is_robot_args(args):
-        return _model_spec(args)
+def _robot_spec(args: argparse.Namespace):
+    """The robot's recipe (its scenario options checked as ``track``'s)."""
     from ..analysis.robustness import LoopSpec
     from ..models.tracking_loop import ClosedLoopOptions
 
+    check_robot_scenario(args)
+    if args.duration is None:
+        args.duration = ROBOT_DURATION
     options = ClosedLoopOptions(torque_limit=args.torque_limit, delay=args.delay, noise=args.noise)
     sampled = period_settings(args)
     return LoopSpec(
@@ -258,10 +234,10 @@ def _model_spec(args: argparse.Namespace):
     import os
 
     from ..analysis.model_sweep import ModelLoopSpec
-    from ..models.loop_run import InputDisturbance
 
-    if args.disturbance not in (None, "none"):
-        InputDisturbance.parse(args.disturbance)  # a malformed one: one line, before any work
+    check_loop_scenario(args)  # a malformed disturbance: one line, before any work
+    if args.duration is None:
+        args.duration = LOOP_DURATION
     model = str(args.model)
     path, sep, func = model.rpartition(":")
     if sep and path.endswith(".py") and os.path.isfile(path):
@@ -283,7 +259,7 @@ def _model_spec(args: argparse.Namespace):
     )
 
 
-def _text(payload: dict) -> str:
+def _text(payload: dict, main: tuple[str, ...]) -> str:
     s = payload["summary"]
     lines = [
         f"{s['runs']} runs, {s['diverged']} diverged ({100 * s['diverged_share']:.1f} %); {payload['out']}"
@@ -293,7 +269,6 @@ def _text(payload: dict) -> str:
             f"{name}: {s['distributions'][name]}, truncated to [{cut['low']:g}, {cut['high']:g}] "
             f"(keeps {100 * cut['kept_probability']:.3g} % of the normal)"
         )
-    main = ("position_error_max", "steady_position_error_max") if payload["robot"] else _MODEL_TEXT_METRICS
     for name in (*main, payload["metric"]):
         st = s["metrics"].get(name)
         if st and st["n"]:
@@ -323,17 +298,14 @@ def run(args: argparse.Namespace) -> int:
     check_executor(args.executor, args.workers, TASK_RUNS, args.runs)  # before any worker starts
     check_limit("workers", args.threads, f"--threads {args.threads}")
     check_output_directory(args.out, args.force)
-    spec = _spec(args)
+    spec = _robot_spec(args) if is_robot_args(args) else _model_spec(args)  # the one choice: the recipe
     check_run(args.duration, args.dt, "rk4", args.delay)
     loop = spec.build()
     dists = parse_distributions(args.distributions, loop)
     if args.metric is None:
         args.metric = spec.default_metric
     check_metric(spec, args.metric)
-    if not is_robot_args(args):  # its times, its disturbance input
-        spec.check_runs(args.duration, args.dt)
-    else:  # with --period: the discrete controller, the times, the varied parameters
-        spec.check_runs(args.duration, args.dt, list(dists))
+    spec.check_runs(args.duration, args.dt, list(dists))  # times, disturbance input, the discrete controller
     with output_directory(args.out, "dmeda sweep", args.force) as tmp:
         result = robustness_study(
             spec, dists, args.runs, args.duration, args.dt, args.sampling, args.seed,
@@ -347,7 +319,7 @@ def run(args: argparse.Namespace) -> int:
             result = dataclasses.replace(result, worst_case=worst)
         files = write_study(tmp, spec, result, args.metric)
     payload = {"out": str(args.out), "files": files, "metric": args.metric, "summary": result.summary()}
-    emit(args, payload, lambda: _text(dict(payload, robot=is_robot_args(args))))
+    emit(args, payload, lambda: _text(payload, spec.summary_metrics))
     if result.batch.diverged.any():
         sys.stderr.write(
             f"dmeda sweep: {int(result.batch.diverged.sum())} run(s) diverged (listed in summary.json)\n"

@@ -40,17 +40,16 @@ from .model_options import (
     RobotOption,
     add_model_arguments,
     add_period_arguments,
+    check_period_args,
+    check_robot_scenario,
     is_robot_args,
     model_from_args,
     period_settings,
 )
-from .track_model import check_period_args, model_recipe
-from .track_model import finite as _finite
+from .model_options import finite as _finite
+from .track_model import model_recipe
 
 HELP = "simulate closed-loop trajectory tracking (DME-DA or a baseline) and report the errors"
-
-#: The robot's ``--disturbance`` when none is given (another model's default: no disturbance).
-_ROBOT_DISTURBANCE = "constant"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -209,14 +208,6 @@ def _reference_duration(spec: str) -> float | None:
 
 def _check_args(args: argparse.Namespace) -> None:
     """Refuse bad or inconsistent options, and runs over the sample limit, before any work."""
-    if ":" in str(args.disturbance):
-        raise ConfigError(
-            f"--disturbance {args.disturbance}: NAME:KIND:AMPLITUDE[:PERIOD] is for a --model loop; "
-            "the robot's are none, constant, square"
-        )
-    from ..models.disturbance import disturbance_from_spec
-
-    disturbance_from_spec(args.disturbance)  # an unknown name: one line, before any work
     _finite("--duration", args.duration, 0.0, strict=True)
     _finite("--noise", args.noise, 0.0)
     _finite("--delay", args.delay, 0.0)
@@ -303,8 +294,7 @@ def robot_recipe(args: argparse.Namespace) -> Any:
     """
     from ..models.track_recipe import robot_track
 
-    if getattr(args, "setpoint", None) is not None:
-        raise ConfigError("--setpoint is an option of a --model loop; the robot follows --reference")
+    check_robot_scenario(args)
     check_period_args(args)
     sampled: dict[str, Any] = {}
     if args.period is not None:
@@ -312,8 +302,6 @@ def robot_recipe(args: argparse.Namespace) -> Any:
         sampled = period_settings(args)
         args.method = "rk4"  # the plant's integrator, for the shared checks and settings
     args.method = args.method or "rk4"
-    if args.disturbance is None:
-        args.disturbance = _ROBOT_DISTURBANCE
     _check_args(args)
     return robot_track(
         _config(args),
