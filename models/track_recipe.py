@@ -1,10 +1,13 @@
 """One tracking run for any loop: a *track recipe* built once, run into one kind of result.
 
+This module holds the protocol, the result and a ``--model`` loop's recipe; the robot's
+recipe is :mod:`.robot_track` (its additions on the same result).
+
 ``dmeda track`` is one sequence for every model: options → recipe → :meth:`TrackRecipe.run`
 → :class:`TrackResult` → CSV, JSON, plot.  A recipe holds everything the run needs, resolved
 and checked when it is built (bad input raises there, before any simulation):
 
-* :func:`robot_track` → :class:`RobotTrack`: the paper's robot following a reference
+* :func:`~.robot_track.robot_track` → :class:`~.robot_track.RobotTrack`: the paper's robot following a reference
   trajectory with a velocity controller, the ESO, noise, delay and saturation
   (:func:`~.simulation.simulate`); with ``period`` the discrete DME-DA held between samples
   on the continuous plant (:func:`~.sampled_robot.simulate_sampled_robot`);
@@ -28,27 +31,24 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from dmeda_ctrl.errors import ConfigError, DivergenceError
+from dmeda_ctrl.errors import DivergenceError
 
 from .input_disturbance import InputDisturbance
 
 __all__ = [
     "LOOP_DURATION",
     "ROBOT_DURATION",
-    "MAX_ROBOT_SUBSTEPS",
     "LoopTrack",
-    "RobotTrack",
     "TrackRecipe",
     "TrackResult",
+    "failed_run",
+    "loop_summary",
     "loop_track",
-    "robot_track",
 ]
 
 #: Simulated time without a duration [s]: the robot's (unless its reference file has one), a loop's.
 ROBOT_DURATION = 30.0
 LOOP_DURATION = 10.0
-#: Most RK4 steps per sample of the robot's sampled run (:func:`~.sampled_robot.robot_sample_function`).
-MAX_ROBOT_SUBSTEPS = 10_000
 
 
 # --------------------------------------------------------------------------- the result
@@ -156,7 +156,7 @@ class TrackResult:
 
 
 class TrackRecipe(Protocol):
-    """A tracking run built once (:func:`robot_track`, :func:`loop_track`): settings and ``run()``."""
+    """A tracking run built once (:func:`~.robot_track.robot_track`, :func:`loop_track`): settings and ``run()``."""
 
     @property
     def settings(self) -> dict[str, Any]:
@@ -174,297 +174,26 @@ class TrackRecipe(Protocol):
         ...
 
 
-def _failed(settings: dict[str, Any], exc: DivergenceError, summary: Callable) -> TrackResult:
+def failed_run(settings: dict[str, Any], exc: DivergenceError, summary: Callable) -> TrackResult:
+    """The result of a diverged run: its settings and the failure, no signals.
+
+    Parameters
+    ----------
+    settings : dict
+        The recipe's settings.
+    exc : DivergenceError
+        The failure.
+    summary : callable
+        The recipe's text report.
+
+    Returns
+    -------
+    TrackResult
+        ``diverged``; :meth:`~TrackResult.to_dict` holds the settings, ``"diverged": true``,
+        ``reason``, ``diverged_at_s`` and ``error``.
+    """
     report = dict(settings, diverged=True, reason=exc.reason, diverged_at_s=exc.t, error=str(exc))
     return TrackResult(report, summary, None, exc)
-
-
-def _fmt(value: float | None) -> str:
-    return "n/a" if value is None else f"{value:.6g}"
-
-
-# --------------------------------------------------------------------------- the robot
-def robot_summary(payload: dict[str, Any]) -> str:
-    """The text report of a robot track's JSON object.
-
-    Parameters
-    ----------
-    payload : dict
-        :meth:`TrackResult.to_dict` of a :class:`RobotTrack` run (with ``plot`` if written).
-
-    Returns
-    -------
-    str
-        The lines of the text report.
-    """
-    lines = [
-        f"tracking {payload['reference']} with {payload['controller']} for {payload['duration']:g} s "
-        f"(disturbance {payload['disturbance']}, ESO β1={payload['eso_beta1']:g} β2={payload['eso_beta2']:g})",
-        f"position error max       {_fmt(payload['position_error_max'])} m",
-        f"position error rms       {_fmt(payload['position_error_rms'])} m",
-        f"steady position err max  {_fmt(payload['steady_position_error_max'])} m (t >= 5 s)",
-        f"disturbance est. err max {_fmt(payload['disturbance_estimate_error_max'])} m/s² (outside edge windows)",
-        f"overshoot                {_fmt(payload['overshoot_percent'])} %",
-    ]
-    if payload.get("period") is not None:
-        lines.append(
-            f"discrete DME-DA: {payload['discretisation']} {payload['form']} ESO at T = "
-            f"{payload['period']:g} s, delay {payload['delay_samples']} samples (reported per sample)"
-        )
-    return "\n".join(lines + ([f"plot: {payload['plot']}"] if payload.get("plot") else []))
-
-
-def controller_estimate_metrics(loop: Any, result: Any) -> dict[str, Any]:
-    """For a baseline (no ESO compensation): score its own implied disturbance estimate.
-
-    ``disturbance_estimate_error_*`` then describe the controller's estimate (as in the
-    paper's Fig. 10); the ESO that runs alongside is reported as ``eso_disturbance_estimate_error_*``.
-
-    Parameters
-    ----------
-    loop : ClosedLoop
-        The robot's closed loop.
-    result : SimulationResult
-        Its run.
-
-    Returns
-    -------
-    dict
-        Empty for DME-DA (or a baseline without its own estimate), else the four keys.
-    """
-    if loop.controller.uses_eso:
-        return {}
-    from .baselines import controller_disturbance_estimate
-    from .metrics import tracking_metrics
-
-    estimate = controller_disturbance_estimate(loop, result)
-    if estimate is result.z2:
-        return {}
-    edges = loop.disturbance.profile.edges_until(result.t[-1])
-    own = tracking_metrics(
-        result.t,
-        result.states[:, :5],
-        result.refs,
-        z2=estimate,
-        xt=result.xt,
-        edges=edges,
-        commands=result.commands,
-    ).to_dict()
-    keys = ("disturbance_estimate_error_max", "disturbance_estimate_error_rms")
-    out = {f"eso_{k}": result.metrics.to_dict()[k] for k in keys}
-    out.update({k: own[k] for k in keys})
-    return out
-
-
-@dataclass(frozen=True, eq=False)
-class RobotTrack:
-    """The robot's tracking run, built by :func:`robot_track`.
-
-    Attributes
-    ----------
-    loop : ClosedLoop
-        Plant, reference, disturbance, controller and options.
-    duration, dt : float
-        Simulated time and step / output interval [s].
-    method : str
-        ``rk4`` or ``cvodes`` (a sampled run: the plant's RK4).
-    seed : int or None
-        Seed of the measurement noise.
-    initial_offset : float
-        Initial lateral offset from the reference [m].
-    settings : dict
-        What the run reports with its metrics.
-    discrete : DiscreteDmeDa or None
-        The discrete DME-DA of a sampled run (None: continuous).
-    substeps : int
-        RK4 steps per sample of a sampled run.
-    """
-
-    loop: Any
-    duration: float
-    dt: float
-    method: str
-    seed: int | None
-    initial_offset: float
-    settings: dict[str, Any]
-    discrete: Any = None
-    substeps: int = 1
-
-    def run(self) -> TrackResult:
-        """Simulate (continuous or sampled) and report.
-
-        Returns
-        -------
-        TrackResult
-            The run, or its failure (``diverged``).
-        """
-        if self.discrete is not None:
-            return self._run_sampled()
-        from .simulation import simulate
-
-        try:
-            result = simulate(
-                self.loop,
-                self.duration,
-                dt=self.dt,
-                method=self.method,
-                seed=self.seed,
-                initial_offset=self.initial_offset,
-            )
-        except DivergenceError as exc:
-            return _failed(self.settings, exc, robot_summary)
-        report: dict[str, Any] = dict(result.metrics.to_dict())
-        report.update(controller_estimate_metrics(self.loop, result))
-        report.update(
-            self.settings,
-            diverged=False,
-            delay=result.meta.get("delay", 0.0),
-            compiled=result.meta.get("compiled"),
-        )
-        return TrackResult(report, robot_summary, result)
-
-    def _run_sampled(self) -> TrackResult:
-        from .sampled_robot import sampled_robot_result, simulate_sampled_robot
-
-        ctrl, loop = self.discrete, self.loop
-        try:
-            run = simulate_sampled_robot(
-                loop, ctrl, self.duration, substeps=self.substeps, x0=loop.x0(self.initial_offset)
-            )
-        except DivergenceError as exc:
-            if not ctrl.observer.is_stable:
-                s = self.settings
-                hint = (
-                    f"the discrete ESO is unstable ({s['discretisation']} at --period {s['period']:g} s): "
-                    "try --method zoh"
-                )
-                exc = DivergenceError(f"{exc}; {hint}", exc.t, exc.reason)
-            return _failed(self.settings, exc, robot_summary)
-        result = sampled_robot_result(loop, ctrl, run, dict(self.settings))
-        report: dict[str, Any] = dict(result.metrics.to_dict(), **self.settings, diverged=False)
-        report["observer_stable"] = bool(ctrl.observer.is_stable)
-        return TrackResult(report, robot_summary, result)
-
-
-def robot_track(
-    config: Any,
-    reference: str = "circle",
-    controller: str = "dme-da",
-    disturbance: str = "constant",
-    options: Any = None,
-    *,
-    duration: float | None = None,
-    dt: float = 1e-3,
-    method: str = "rk4",
-    seed: int | None = 0,
-    initial_offset: float = 0.0,
-    period: float | None = None,
-    discretisation: str = "zoh",
-    form: str = "predictive",
-    delay_samples: int = 0,
-) -> RobotTrack:
-    """Build the robot's tracking run (its reference, closed loop and discrete controller) once.
-
-    Parameters
-    ----------
-    config : Config
-        The robot's configuration (plant, ESO gains, controller gains).
-    reference : str
-        ``line``, ``circle`` or a reference file (only the samples the run needs are read).
-    controller : str
-        Velocity controller (:func:`~.velocity.get_velocity_controller`).
-    disturbance : str
-        ``none``, ``constant`` or ``square`` (:func:`~.disturbance.disturbance_from_spec`).
-    options : ClosedLoopOptions, optional
-        Torque limit, delay, noise, ESO switch, delayed signal.
-    duration : float, optional
-        Simulated time [s] (default: a reference file's duration, else :data:`ROBOT_DURATION`).
-    dt : float
-        Step / output interval [s] (a sampled run: the plant's RK4 step, dividing *period*).
-    method : str
-        ``rk4`` or ``cvodes`` (continuous runs).
-    seed : int, optional
-        Seed of the measurement noise.
-    initial_offset : float
-        Initial lateral offset [m].
-    period : float, optional
-        Run the discrete DME-DA at this sample period [s] (:func:`~.discrete_robot.discretise_dme_da`).
-    discretisation, form : str
-        The discrete ESO's method and form.
-    delay_samples : int
-        Computation delay [samples].
-
-    Returns
-    -------
-    RobotTrack
-        The closed loop (and discrete controller) built and checked, ready to :meth:`~RobotTrack.run`.
-
-    Raises
-    ------
-    ConfigError, ModelError
-        Bad times, reference, controller, disturbance, or more steps per sample than
-        :data:`MAX_ROBOT_SUBSTEPS`.
-    LimitError
-        More samples than the ``samples`` limit.
-    """
-    from .disturbance import disturbance_from_spec
-    from .reference import reference_from_spec
-    from .simulation import check_run
-    from .tracking_loop import ClosedLoopOptions, closed_loop
-    from .velocity import get_velocity_controller
-
-    options = options or ClosedLoopOptions()
-    ref = reference_from_spec(reference, span=duration)
-    T = float(duration if duration is not None else (ref.duration or ROBOT_DURATION))
-    substeps = 1
-    if period is None:
-        check_run(T, dt, method, options.delay)
-    else:
-        from .sampled_loop import samples_per_period
-
-        substeps = samples_per_period(period, dt)
-        if substeps > MAX_ROBOT_SUBSTEPS:  # the robot's sample unrolls its RK4 steps
-            raise ConfigError(
-                f"--period {period:g} s is {substeps} steps of --dt {dt:g} s; the robot's sampled "
-                f"run takes at most {MAX_ROBOT_SUBSTEPS} per sample (use a larger --dt)"
-            )
-    velocity = get_velocity_controller(controller, config)
-    loop = closed_loop(config, ref, disturbance_from_spec(disturbance), velocity, options)
-    settings = dict(
-        controller=controller,
-        reference=ref.name,
-        disturbance=disturbance,
-        duration=T,
-        dt=dt,
-        method=method,
-        seed=seed,
-        noise=options.noise,
-        delay_signal=options.delay_signal,
-        eso_beta1=config.eso.beta1,
-        eso_beta2=config.eso.beta2,
-        use_eso=options.use_eso,
-        initial_offset=initial_offset,
-    )
-    if period is None:
-        return RobotTrack(loop, T, dt, method, seed, initial_offset, settings)
-    from .discrete_robot import discretise_dme_da
-
-    settings.update(
-        period=period,
-        discretisation=discretisation,
-        form=form,
-        delay_samples=delay_samples,
-        torque_limit=options.torque_limit,
-    )
-    ctrl = discretise_dme_da(
-        period,
-        discretisation,
-        form,
-        config=config,
-        torque_limit=options.torque_limit,
-        delay_samples=delay_samples,
-    )
-    return RobotTrack(loop, T, dt, method, seed, initial_offset, settings, ctrl, substeps)
 
 
 # --------------------------------------------------------------------------- any other loop
@@ -538,7 +267,7 @@ class LoopTrack:
         try:
             result = self.prepared.simulate(np.asarray(self.ml.p0, dtype=float))
         except DivergenceError as exc:
-            return _failed(self.settings, exc, loop_summary)
+            return failed_run(self.settings, exc, loop_summary)
         return TrackResult(dict(result.to_dict(), diverged=False), loop_summary, result)
 
 
@@ -599,7 +328,7 @@ def loop_track(
         model=ml.name, setpoint=setpoint, disturbance=disturbance, duration=T, dt=dt
     )
     if period is None:
-        prepared = prepare_loop_run(ml, T, dt, setpoint=setpoint, disturbance=dist)
+        prepared: Any = prepare_loop_run(ml, T, dt, setpoint=setpoint, disturbance=dist)
         return LoopTrack(ml, prepared, settings)
     settings.update(period=period, discretisation=discretisation, form=form, delay_samples=delay_samples)
     prepared = prepare_sampled_loop_run(

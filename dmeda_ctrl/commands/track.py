@@ -19,6 +19,12 @@ options (``--reference``, ``--controller``, the ESO gains ...) are options of th
 ``--period T`` runs the controller in discrete time, held between samples on the continuous
 plant (:func:`dmeda_ctrl.models.sampled_loop.simulate_sampled_loop`; the robot's DME-DA:
 :func:`dmeda_ctrl.models.sampled_robot.simulate_sampled_robot`), with the same outputs.
+
+One code path for every model: :func:`run` maps the options onto a track recipe — the
+robot's (:func:`robot_recipe` → :func:`dmeda_ctrl.models.robot_track.robot_track`) or a
+loop's (:func:`~dmeda_ctrl.commands.track_model.model_recipe` →
+:func:`dmeda_ctrl.models.track_recipe.loop_track`) — runs it, and writes what its
+:class:`~dmeda_ctrl.models.track_recipe.TrackResult` gives (CSV, JSON, figure, text).
 """
 
 from __future__ import annotations
@@ -280,7 +286,7 @@ def _check_robot_period_args(args: argparse.Namespace) -> None:
 
 
 def robot_recipe(args: argparse.Namespace) -> Any:
-    """The robot's recipe: its options checked and mapped onto :func:`~dmeda_ctrl.models.track_recipe.robot_track`.
+    """The robot's recipe: its options checked and mapped onto :func:`~dmeda_ctrl.models.robot_track.robot_track`.
 
     Parameters
     ----------
@@ -292,7 +298,7 @@ def robot_recipe(args: argparse.Namespace) -> Any:
     RobotTrack
         Continuous, or with ``--period`` the discrete DME-DA.
     """
-    from ..models.track_recipe import robot_track
+    from ..models.robot_track import robot_track
 
     check_robot_scenario(args)
     check_period_args(args)
