@@ -214,7 +214,7 @@ class ModelLoopSpec:
         duration, dt : float
             The study's times [s].
         varied : sequence of str
-            The varied parameters (:meth:`LoopRecipe.check_runs`): any of a model loop's may
+            The varied parameters (:meth:`~dmeda_ctrl.analysis.robustness_tasks.LoopRecipe.check_runs`): any of a model loop's may
             vary, also with a period (its discrete controller has no parameters of its own).
 
         Raises
