@@ -4,7 +4,7 @@ A study (:func:`~.robustness.robustness_study`, :func:`~.robustness.worst_case_s
 any :class:`~.robustness_tasks.LoopRecipe`; :class:`LoopSpec` is the robot's (the ``--model``
 loop's is :class:`~.model_sweep.ModelLoopSpec`): the configuration, reference, velocity
 controller, disturbance and options a worker process rebuilds the
-:class:`~dmeda_ctrl.models.closed_loop.ClosedLoop` from.  Its runs are the mapped
+:class:`~dmeda_ctrl.models.tracking_loop.ClosedLoop` from.  Its runs are the mapped
 :func:`~dmeda_ctrl.models.batch.simulate_batch`, or with a sample ``period`` the discrete
 DME-DA of ``dmeda track --period`` (:func:`~dmeda_ctrl.models.sampled_robot.sampled_robot_batch`).
 """
@@ -113,6 +113,9 @@ class LoopSpec:
         Returns
         -------
         BatchResult
+            One run per row of *params*: its metrics (:attr:`metric_names`, NaN where it diverged),
+            divergence flag and message, and noise seed (none with :attr:`period`, whose runs are the
+            sampled ones).
         """
         loop = self.build()
         if self.period is not None:
@@ -144,6 +147,8 @@ class LoopSpec:
         Returns
         -------
         dict
+            ``controller``, ``reference`` and ``disturbance`` names; with :attr:`period` also
+            ``period`` [s], ``discretisation``, ``form`` and ``delay_samples``.
         """
         out: dict[str, Any] = {
             "controller": self.controller,
@@ -165,6 +170,8 @@ class LoopSpec:
         Returns
         -------
         DiscreteDmeDa
+            The step function, its two observers (v, ω), limits and initial state at :attr:`period`
+            (the same object for an equal spec in one process).
 
         Raises
         ------
@@ -251,6 +258,8 @@ class LoopSpec:
         Returns
         -------
         SimulationResult
+            The run's time series, tracking metrics and metadata; with :attr:`period` sampled at the
+            controller's instants, with :meth:`describe` as metadata.
 
         Raises
         ------

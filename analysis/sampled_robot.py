@@ -35,8 +35,9 @@ import numpy as np
 
 from dmeda_ctrl.config import Config, ESOGains, default_config
 from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.models.robot_loops import pose_from_errors
 
-from .error_models import _pose_from_errors, tracking_error_loop
+from .error_models import tracking_error_loop
 from .loops import _CHANNELS, ChannelLoop
 from .sampled_loop import _s_plane, _verdict, discrete_channel
 from .sampled_margins import zoh_matrices
@@ -89,6 +90,8 @@ class SampledRobotLoop:
         Returns
         -------
         (ndarray, ndarray, ndarray)
+            ``A + B P_i C`` (n_ξ, n_ξ), ``B e_i`` (n_ξ, 1) and ``−e_iᵀ C`` (1, n_ξ): the state space
+            of ``L_i(z)`` (negative feedback), *i* indexing the cut channels.
         """
         n = self.B.shape[1]
         e = np.zeros((n, 1))
@@ -114,7 +117,7 @@ def _controller(ctrl: Any, el: Any, outer_loop: bool, tau0: np.ndarray) -> tuple
     s = ca.SX.sym("s", ctrl.n_state)
     xp = ca.SX.sym("xp", 5 if outer_loop else 2)
     if outer_loop:
-        y = ca.vertcat(_pose_from_errors(xp[0:3], ref), xp[3:5])
+        y = ca.vertcat(pose_from_errors(xp[0:3], ref), xp[3:5])
     else:
         y = ca.vertcat(ref[0:3], xp)
     u, s_next = ctrl.ctrl_step(s, y, ref)
@@ -166,6 +169,8 @@ def sampled_robot_loop(
     Returns
     -------
     SampledRobotLoop
+        The cut loop's matrices at the operating point (acceleration or torque coordinates), the
+        ZOH plant, the linearised controller, the state names and the discrete controller.
 
     Raises
     ------
@@ -286,6 +291,7 @@ class SampledRobotAnalysis:
         Returns
         -------
         ChannelLoop
+            The discrete loop ``L`` of channel *name* (``dt = T``) and its margins.
         """
         for c in self.channels:
             if c.channel == name:
@@ -298,6 +304,9 @@ class SampledRobotAnalysis:
         Returns
         -------
         dict
+            JSON-ready (plain floats and lists): stability, poles (s-plane, ``None`` real part for
+            z = 0, and z-plane), the operating point, ESO gains, states, the channels' margins,
+            ``sampling`` (period [s], discretisation, Nyquist [rad/s], observer poles) and notes.
         """
         s = self.poles_s
         fin = np.isfinite(s.real)

@@ -4,7 +4,7 @@
 loop and its operating point.
 
 * ``"robot"`` (the default) is the paper's robot: its loop is a
-  :class:`~.robot_loop.RobotLoop` (the same protocol as every other loop) about the
+  :class:`~.robot_loops.RobotLoop` (the same protocol as every other loop) about the
   straight line v_r = 0.5 m/s with the pose frozen (:func:`robot_model_loop` for another
   reference, the outer loop, other ESO gains); the :class:`ModelLoop` also carries the
   robot's :class:`~dmeda_ctrl.config.Config` (``--set`` changes the robot parameters by
@@ -14,7 +14,10 @@ loop and its operating point.
 
   - a **closed loop** (an :class:`~.adrc.ADRCLoop` or any object with the same protocol:
     ``f(x, u, p)``, ``cut(x, u_p, u, p) -> (xdot, u_c)``, ``outputs`` Functions and
-    ``states``/``inputs``/``parameters`` Layouts) — used as it is; or
+    ``states``/``inputs``/``parameters`` Layouts; optionally ``control_inputs``, the names
+    of the cut channels, and ``references``, the inputs that are set-points — the first
+    input when absent, as for an ADRC loop; ``()`` for a loop whose inputs are all
+    disturbances, as the robot's) — used as it is; or
   - a **model** (:func:`~.model_file.model_arguments`) — closed by linear ADRC from a
     :class:`~.user_model.ControllerSpec`.
 
@@ -84,7 +87,7 @@ class ModelLoop:
         ``"robot"``, a built-in name or ``"FILE.py:FUNC"``.
     loop : object or None
         The closed loop (:data:`LOOP_PROTOCOL`; an ADRCLoop when closed here, a
-        :class:`~.robot_loop.RobotLoop` for the robot).
+        :class:`~.robot_loops.RobotLoop` for the robot).
     model : NamedModel or None
         The open-loop plant when the loop was closed here.
     controller : ControllerSpec or None
@@ -194,7 +197,7 @@ def robot_model_loop(
     outer_loop: bool = False,
     controller: str = "dme-da",
 ) -> ModelLoop:
-    """The robot as a :class:`ModelLoop`: its :class:`~.robot_loop.RobotLoop` at the steady state.
+    """The robot as a :class:`ModelLoop`: its :class:`~.robot_loops.RobotLoop` at the steady state.
 
     Parameters
     ----------
