@@ -107,3 +107,40 @@ def test_per_command_differences_are_parameters():
     for text in ("0", "-1", "nan", "inf", "x"):
         with pytest.raises(SystemExit):
             bad.parse_args(["--period", text])
+
+
+def test_the_scenario_checks_track_and_sweep_share():
+    """The robot's --setpoint/--disturbance: refused, defaulted, checked; a loop's: finite, parsed."""
+    from dmeda_ctrl.commands.model_options import (
+        ROBOT_DISTURBANCE,
+        check_loop_scenario,
+        check_robot_scenario,
+        finite,
+    )
+    from dmeda_ctrl.errors import ConfigError, ModelError
+
+    args = argparse.Namespace(setpoint=None, disturbance=None)
+    check_robot_scenario(args)
+    assert args.disturbance == ROBOT_DISTURBANCE == "constant"
+    for disturbance in ("none", "square"):
+        check_robot_scenario(argparse.Namespace(setpoint=None, disturbance=disturbance))
+    with pytest.raises(ConfigError, match="^--setpoint is an option of a --model loop"):
+        check_robot_scenario(argparse.Namespace(setpoint=1.0, disturbance=None))
+    with pytest.raises(
+        ConfigError, match="^--disturbance F:step:1: NAME:KIND:AMPLITUDE.*none, constant, square$"
+    ):
+        check_robot_scenario(argparse.Namespace(setpoint=None, disturbance="F:step:1"))
+    with pytest.raises(ConfigError, match="unknown disturbance 'sqaure'; did you mean 'square'"):
+        check_robot_scenario(argparse.Namespace(setpoint=None, disturbance="sqaure"))
+    for disturbance in (None, "none", "F:sine:0.5:2"):
+        check_loop_scenario(argparse.Namespace(setpoint=0.5, disturbance=disturbance))
+    with pytest.raises(ConfigError, match=r"^--setpoint must be finite, got nan$"):
+        check_loop_scenario(argparse.Namespace(setpoint=float("nan"), disturbance=None))
+    with pytest.raises(ModelError, match="unknown kind 'ramp'"):
+        check_loop_scenario(argparse.Namespace(setpoint=None, disturbance="F:ramp:1"))
+    with pytest.raises(ConfigError, match=r"^--dt must be > 0, got 0.0$"):
+        finite("--dt", 0.0, 0.0, strict=True)
+    with pytest.raises(ConfigError, match=r"^--noise must be >= 0, got -0.1$"):
+        finite("--noise", -0.1, 0.0)
+    finite("--noise", 0.0, 0.0)
+    finite("--duration", None, 0.0, strict=True)  # not given: accepted

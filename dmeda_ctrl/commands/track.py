@@ -305,9 +305,8 @@ def robot_recipe(args: argparse.Namespace) -> Any:
     sampled: dict[str, Any] = {}
     if args.period is not None:
         _check_robot_period_args(args)
-        sampled = period_settings(args)
-        args.method = "rk4"  # the plant's integrator, for the shared checks and settings
-    args.method = args.method or "rk4"
+        sampled = period_settings(args)  # --method is the discretisation here
+    args.method = "rk4" if sampled else (args.method or "rk4")  # the plant's integrator with --period
     _check_args(args)
     return robot_track(
         _config(args),
