@@ -48,6 +48,8 @@ __all__ = [
     "check_period_args",
     "check_robot_scenario",
     "finite",
+    "robot_config",
+    "robot_loop_options",
 ]
 
 
@@ -316,6 +318,47 @@ def check_robot_scenario(args: argparse.Namespace) -> None:
             "the robot's are none, constant, square"
         )
     disturbance_from_spec(args.disturbance)  # an unknown name: one line, before any work
+
+
+def robot_config(args: argparse.Namespace) -> Any:
+    """The robot's configuration of the arguments: ``--config`` with ``--set`` on its parameters.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The command's arguments (``--model robot``).
+
+    Returns
+    -------
+    Config
+        What ``track``, ``sweep`` … run the robot with.
+    """
+    return model_from_args(args).config or config_from_args(args)
+
+
+def robot_loop_options(args: argparse.Namespace) -> Any:
+    """The robot's closed-loop options of the arguments (``track``, ``sweep``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``--torque-limit``, ``--delay``, ``--noise`` and, where the command has them,
+        ``--no-eso`` and ``--delay-signal``.
+
+    Returns
+    -------
+    ClosedLoopOptions
+        Saturation, actuation delay, measurement noise, the ESO switch, the delayed signal.
+    """
+    from ..models.tracking_loop import ClosedLoopOptions
+
+    return ClosedLoopOptions(
+        torque_limit=args.torque_limit,
+        delay=args.delay,
+        noise=args.noise,
+        use_eso=not getattr(args, "no_eso", False),
+        delay_signal=getattr(args, "delay_signal", None) or "torque",
+    )
 
 
 def check_loop_scenario(args: argparse.Namespace) -> None:

@@ -30,7 +30,6 @@ from ..cli import emit
 from ..errors import ConfigError
 from ..io import check_output_directory, output_directory
 from ..models.track_recipe import LOOP_DURATION, ROBOT_DURATION
-from . import config_from_args
 from .model_options import (
     RobotOption,
     add_model_arguments,
@@ -41,9 +40,10 @@ from .model_options import (
     check_robot_scenario,
     finite,
     is_robot_args,
-    model_from_args,
     model_request,
     period_settings,
+    robot_config,
+    robot_loop_options,
 )
 
 HELP = "robustness study: Monte Carlo over parameter distributions (and a worst-case search)"
@@ -208,19 +208,17 @@ def _check(args: argparse.Namespace) -> None:
 def _robot_spec(args: argparse.Namespace):
     """The robot's recipe (its scenario options checked as ``track``'s)."""
     from ..analysis.robustness import LoopSpec
-    from ..models.tracking_loop import ClosedLoopOptions
 
     check_robot_scenario(args)
     if args.duration is None:
         args.duration = ROBOT_DURATION
-    options = ClosedLoopOptions(torque_limit=args.torque_limit, delay=args.delay, noise=args.noise)
     sampled = period_settings(args)
     return LoopSpec(
-        model_from_args(args).config or config_from_args(args),  # --config, --set on the robot's parameters
+        robot_config(args),  # --config, --set on the robot's parameters
         args.reference,
         args.controller,
         args.disturbance,
-        options,
+        robot_loop_options(args),
         reference_span=args.duration,  # a file reference: only the samples the runs need
         period=sampled["period"],
         method=sampled["discretisation"],

@@ -40,7 +40,6 @@ from ..config import ESOGains
 from ..errors import ConfigError
 from ..limits import check_limit
 from ..models.track_recipe import ROBOT_DURATION as _DEFAULT_DURATION
-from . import config_from_args
 from .model_options import (
     DISCRETISATIONS,
     RobotOption,
@@ -49,8 +48,9 @@ from .model_options import (
     check_period_args,
     check_robot_scenario,
     is_robot_args,
-    model_from_args,
     period_settings,
+    robot_config,
+    robot_loop_options,
 )
 from .model_options import finite as _finite
 from .track_model import model_recipe
@@ -246,26 +246,13 @@ def _check_args(args: argparse.Namespace) -> None:
 
 
 def _config(args: argparse.Namespace):
-    config = model_from_args(args).config or config_from_args(args)  # --set on the robot's parameters
+    config = robot_config(args)  # --config, --set on the robot's parameters
     eso = config.eso
     if args.eso_bandwidth is not None:
         eso = ESOGains.from_bandwidth(args.eso_bandwidth, alpha=eso.alpha, delta=eso.delta)
     elif args.eso_beta1 is not None:
         eso = ESOGains(beta1=args.eso_beta1, beta2=args.eso_beta2, alpha=eso.alpha, delta=eso.delta)
     return dataclasses.replace(config, eso=eso)
-
-
-def _options(args: argparse.Namespace):
-    """The robot's closed-loop options of the arguments."""
-    from ..models.tracking_loop import ClosedLoopOptions
-
-    return ClosedLoopOptions(
-        torque_limit=args.torque_limit,
-        delay=args.delay,
-        noise=args.noise,
-        use_eso=not args.no_eso,
-        delay_signal=args.delay_signal or "torque",
-    )
 
 
 def _check_robot_period_args(args: argparse.Namespace) -> None:
@@ -313,7 +300,7 @@ def robot_recipe(args: argparse.Namespace) -> Any:
         args.reference,
         args.controller,
         args.disturbance,
-        _options(args),
+        robot_loop_options(args),
         duration=args.duration,
         dt=args.dt,
         method=args.method,
