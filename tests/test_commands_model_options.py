@@ -144,3 +144,17 @@ def test_the_scenario_checks_track_and_sweep_share():
         finite("--noise", -0.1, 0.0)
     finite("--noise", 0.0, 0.0)
     finite("--duration", None, 0.0, strict=True)  # not given: accepted
+
+
+def test_robot_loop_options_of_track_and_of_sweep():
+    """track has --no-eso and --delay-signal, sweep does not: both map onto the same options."""
+    from dmeda_ctrl.commands.model_options import robot_loop_options
+    from dmeda_ctrl.models.tracking_loop import ClosedLoopOptions
+
+    sweep = argparse.Namespace(torque_limit=5.0, delay=0.01, noise=0.1)
+    assert robot_loop_options(sweep) == ClosedLoopOptions(torque_limit=5.0, delay=0.01, noise=0.1)
+    track = argparse.Namespace(**vars(sweep), no_eso=True, delay_signal="command")
+    options = robot_loop_options(track)
+    assert options.use_eso is False and options.delay_signal == "command" and options.noise == 0.1
+    track.delay_signal = None
+    assert robot_loop_options(track).delay_signal == "torque"
