@@ -16,7 +16,8 @@ and checked when it is built (bad input raises there, before any simulation):
   ADRC controller discretised (:func:`~.sampled_loop.prepare_sampled_loop_run`).
 
 Both give a :class:`TrackResult` with one interface: :meth:`~TrackResult.columns` (the CSV),
-:meth:`~TrackResult.to_dict` (the JSON: metrics and settings), :meth:`~TrackResult.write`
+:meth:`~TrackResult.to_dict` (the JSON: metrics and settings; the metrics object
+:attr:`~TrackResult.metrics`), :meth:`~TrackResult.write`
 (CSV and figure, each written atomically), :meth:`~TrackResult.text` (the summary), and
 for a diverged run ``diverged = True`` with the JSON of the failure and no files.  The
 robot-specific parts (the baseline controllers' own disturbance estimate, the discrete
@@ -78,6 +79,11 @@ class TrackResult:
     def diverged(self) -> bool:
         """True if the run diverged (no signals, no files)."""
         return self.error is not None
+
+    @property
+    def metrics(self) -> Any:
+        """The run's metrics object (``TrackingMetrics`` of the robot, ``StepMetrics`` of a loop; None if diverged)."""
+        return None if self.run is None else self.run.metrics
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of the run (a copy of :attr:`report`).

@@ -34,7 +34,7 @@ def test_robot_track_runs_simulate_and_reports_metrics_then_settings():
     report = result.to_dict()
     metrics = direct.metrics.to_dict()
     assert list(report)[: len(metrics)] == list(metrics)
-    assert {k: report[k] for k in metrics} == metrics
+    assert {k: report[k] for k in metrics} == metrics == result.metrics.to_dict()
     assert report["reference"] == "line" and report["duration"] == 1.0 and report["diverged"] is False
     assert report["eso_beta1"] == default_config().eso.beta1 and report["compiled"] is True
     assert result.text().startswith("tracking line with dme-da for 1 s (disturbance constant")

@@ -27,6 +27,7 @@ def test_loop_track_is_simulate_loop_and_its_report():
     direct = simulate_loop(ml, 1.0, 1e-3, setpoint=1.0, disturbance=InputDisturbance.parse("V:step:0.5"))
     _same_columns(result.columns(), direct.columns())
     assert result.to_dict() == dict(direct.to_dict(), diverged=False)
+    assert result.metrics == direct.metrics and result.metrics.iae == result.to_dict()["iae"]
     text = result.text(dict(result.to_dict(), csv="run.csv"))
     assert text.startswith("dcmotor: theta to set-point 1 for 1 s (disturbance V:step:0.5)")
     assert text.endswith("csv: run.csv")
@@ -37,7 +38,7 @@ def test_loop_track_is_simulate_loop_and_its_report():
 def test_loop_track_diverged_and_refused():
     ml = resolve_model("cartpole")
     failed = loop_track(ml, setpoint=1.0, dt=0.5).run()
-    assert failed.diverged and "RK4 is unstable" in failed.to_dict()["reason"]
+    assert failed.diverged and "RK4 is unstable" in failed.to_dict()["reason"] and failed.metrics is None
     assert failed.to_dict()["model"] == "cartpole" and failed.to_dict()["setpoint"] == 1.0
     sampled = loop_track(ml, duration=2.0, dt=0.01, setpoint=0.5, period=0.3, discretisation="euler").run()
     assert sampled.diverged and "the discrete observer is unstable" in sampled.to_dict()["error"]
