@@ -20,12 +20,15 @@ fallback, slower (measured by ``dmeda bench fmu``, ``csv_fraction_of_stepping``)
 from __future__ import annotations
 
 import atexit
+import contextlib
 import ctypes
 import functools
 import os
 import shutil
 import subprocess
 import tempfile
+import threading
+import time
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -33,8 +36,17 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.errors import DivergenceError
+from dmeda_ctrl.io import atomic_path
 
-__all__ = ["csv_bytes", "csv_chunks", "formatter_status", "cached_powers", "MAX_CELL", "CHUNK_BYTES"]
+__all__ = [
+    "csv_bytes",
+    "csv_chunks",
+    "CSVStream",
+    "formatter_status",
+    "cached_powers",
+    "MAX_CELL",
+    "CHUNK_BYTES",
+]
 
 #: Bytes the formatter may use per value, comma included ("-1.2345678901234567e-308," is 25).
 MAX_CELL = 32
@@ -140,13 +152,14 @@ def _prepared(columns: Mapping[str, Any]) -> tuple[list[np.ndarray], bool]:
     return arrays, numeric
 
 
-def _refuse_nonfinite(names: list[str], arrays: list[np.ndarray], row: int, col: int) -> None:
+def _refuse_nonfinite(names: list[str], arrays: list[np.ndarray], row: int, col: int, row0: int = 0) -> None:
+    """Raise at ``arrays[col][row]`` (row ``row0 + row`` of the table), dated by a ``time`` column."""
     t: float | None = None
     if names and names[0] == "time" and arrays[0].dtype.kind == "f":
         t = float(arrays[0][row])
     at = f" at t = {t:.6g} s" if t is not None else ""
     raise DivergenceError(
-        f"non-finite value ({arrays[col][row]}) of {names[col]}{at} (row {row + 1}): "
+        f"non-finite value ({arrays[col][row]}) of {names[col]}{at} (row {row0 + row + 1}): "
         "nothing is written for a diverged run",
         t=t,
         reason=f"non-finite {names[col]}",
@@ -215,31 +228,251 @@ def csv_chunks(columns: Mapping[str, Any], chunk_bytes: int | None = None) -> It
     yield (",".join(_quoted_name(k) for k in names) + "\n").encode()
     if not arrays or n == 0:
         return
-    lib = _library()
-    row_bytes = MAX_CELL * len(arrays) + 1
-    rows = max(1, int(CHUNK_BYTES if chunk_bytes is None else chunk_bytes) // row_bytes)
-    if not numeric or isinstance(lib, str):
-        for r0 in range(0, n, rows):
-            yield _python_rows(names, arrays, r0, min(n, r0 + rows)).encode()
-        return
-    out = np.empty(min(rows, n) * row_bytes + 64, dtype=np.uint8)  # 64: csvfmt.c's fixed copies
-    strides = (ctypes.c_long * len(arrays))(*[a.strides[0] for a in arrays])
-    kinds = (ctypes.c_int * len(arrays))(*[int(a.dtype.kind != "f") for a in arrays])
-    ptrs = (ctypes.c_void_p * len(arrays))()
-    bad = ctypes.c_long(-1)
-    for r0 in range(0, n, rows):
-        for j, a in enumerate(arrays):
-            ptrs[j] = a.ctypes.data + r0 * a.strides[0]
-        size = lib(len(arrays), min(rows, n - r0), ptrs, strides, kinds, out.ctypes.data, ctypes.byref(bad))
-        if size == -1:
-            row, col = divmod(int(bad.value), len(arrays))
-            _refuse_nonfinite(names, arrays, r0 + row, col)
-        if size < 0:
-            raise MemoryError("the CSV formatter could not allocate its scratch space")
-        yield out.data[:size]
+    yield from _Blocks(names, chunk_bytes, n).rows(arrays, numeric, 0, n)
 
 
-def _python_rows(names: list[str], arrays: list[np.ndarray], r0: int, r1: int) -> str:
+class _Blocks:
+    """Formats rows of prepared columns block by block into one reused buffer."""
+
+    def __init__(self, names: list[str], chunk_bytes: int | None, n_rows: int) -> None:
+        self.names = names
+        self.lib = _library()
+        self.row_bytes = MAX_CELL * len(names) + 1
+        per_block = max(1, int(CHUNK_BYTES if chunk_bytes is None else chunk_bytes) // self.row_bytes)
+        self.per_block = min(per_block, max(1, n_rows))
+        self.out: np.ndarray | None = None
+        self._layout: tuple[Any, ...] | None = None
+
+    def rows(self, arrays: list[np.ndarray], numeric: bool, r0: int, r1: int, row0: int = 0) -> Iterator[Any]:
+        """The text of rows ``r0:r1`` of *arrays* (rows ``row0 + r`` of the table, for messages)."""
+        rows, names = self.per_block, self.names
+        if not numeric or isinstance(self.lib, str):
+            for b0 in range(r0, r1, rows):
+                yield _python_rows(names, arrays, b0, min(r1, b0 + rows), row0).encode()
+            return
+        if self.out is None:  # 64: csvfmt.c's fixed copies
+            self.out = np.empty(rows * self.row_bytes + 64, dtype=np.uint8)
+        out, m = self.out, len(arrays)
+        ptrs, strides, kinds, bases = self._prepare(arrays)
+        bad = ctypes.c_long(-1)
+        for b0 in range(r0, r1, rows):
+            for j, a in enumerate(arrays):
+                ptrs[j] = bases[j] + b0 * a.strides[0]
+            size = self.lib(m, min(rows, r1 - b0), ptrs, strides, kinds, out.ctypes.data, ctypes.byref(bad))
+            if size == -1:
+                row, col = divmod(int(bad.value), m)
+                _refuse_nonfinite(names, arrays, b0 + row, col, row0)
+            if size < 0:
+                raise MemoryError("the CSV formatter could not allocate its scratch space")
+            yield out.data[:size]
+
+    def _prepare(self, arrays: list[np.ndarray]) -> tuple[Any, Any, Any, list[int]]:
+        """The ctypes arguments of *arrays* (kept while the same list is formatted again)."""
+        if self._layout is not None and self._layout[0] is arrays:
+            return self._layout[1:]
+        m = len(arrays)
+        ptrs = (ctypes.c_void_p * m)()
+        strides = (ctypes.c_long * m)(*[a.strides[0] for a in arrays])
+        kinds = (ctypes.c_int * m)(*[int(a.dtype.kind != "f") for a in arrays])
+        self._layout = (arrays, ptrs, strides, kinds, [a.ctypes.data for a in arrays])
+        return self._layout[1:]
+
+
+class _Aborted(Exception):
+    """Thrown into the temporary file's context: the stream was abandoned (the file goes)."""
+
+
+class CSVStream:
+    """The CSV of :func:`csv_bytes` written while its columns are being filled, by a writer thread.
+
+    The columns are arrays of the table's full length, filled row by row in order (the record
+    arrays of a run).  :meth:`rows_ready` says how many leading rows are final; the writer
+    thread formats them (the compiled formatter releases the GIL, so on a second core this
+    overlaps the producer's work) and appends them to a temporary file beside *path*.
+    :meth:`close` formats the rest, waits and renames the file into place; :meth:`abort`
+    stops the writer and removes the temporary.  The text is byte for byte that of
+    :func:`csv_bytes` of the first *rows* rows.  A NaN or infinity is refused when its block
+    is formatted, before any of its text is written: the stream stops and :meth:`close`
+    (or the next :meth:`rows_ready`) raises :class:`~dmeda_ctrl.errors.DivergenceError`
+    with the temporary removed.
+
+    Parameters
+    ----------
+    path : path
+        Target ``.csv`` file (written through :func:`dmeda_ctrl.io.atomic_path`).
+    columns : mapping
+        Column name -> 1-D array, all of the same length (the most rows the table can have).
+    chunk_bytes : int, optional
+        Buffer size of a block of rows [bytes] (default :data:`CHUNK_BYTES`).
+
+    Attributes
+    ----------
+    stats : dict
+        After :meth:`close`: ``rows``, ``bytes``, ``batches`` (formatting rounds of the
+        writer), ``writer_cpu_seconds`` (CPU time of the writer thread) and
+        ``close_wait_seconds`` (wall time :meth:`close` waited for the writer).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import numpy as np
+    >>> t, y = np.zeros(3), np.zeros(3)
+    >>> path = os.path.join(tempfile.mkdtemp(), "run.csv")
+    >>> stream = CSVStream(path, {"time": t, "y": y})
+    >>> t[0], y[0] = 0.0, 0.5
+    >>> stream.rows_ready(1)                   # row 0 is final: the writer may format it
+    >>> t[1], y[1] = 0.1, -0.0
+    >>> stream.close(2)                        # the table has two rows (the third stays unused)
+    >>> open(path).read()
+    'time,y\\n0.0,0.5\\n0.1,-0.0\\n'
+    """
+
+    def __init__(
+        self, path: str | os.PathLike[str], columns: Mapping[str, Any], chunk_bytes: int | None = None
+    ) -> None:
+        self.names = list(columns)
+        self._columns = [np.asarray(v) for v in columns.values()]
+        if any(a.ndim != 1 for a in self._columns):
+            raise ValueError("CSV columns must be 1-D")
+        self._n = self._columns[0].size if self._columns else 0
+        if any(a.size != self._n for a in self._columns):
+            raise ValueError(f"CSV columns differ in length: {sorted({a.size for a in self._columns})}")
+        # float64/int64 columns are formatted in place; others are converted block by block
+        self._direct = all(a.dtype in (np.float64, np.int64) for a in self._columns)
+        self._blocks = _Blocks(self.names, chunk_bytes, self._n)
+        self._cond = threading.Condition()
+        self._ready, self._end, self._aborted, self._closed = 0, -1, False, False
+        self._error: BaseException | None = None
+        self.stats: dict[str, Any] = {"rows": 0, "bytes": 0, "batches": 0, "writer_cpu_seconds": 0.0}
+        self._target = atomic_path(path)
+        tmp = self._target.__enter__()
+        try:
+            self._fh = open(tmp, "wb")  # noqa: SIM115 - closed by close()/abort()
+            header = (",".join(_quoted_name(k) for k in self.names) + "\n").encode()
+            self._fh.write(header)
+        except BaseException as exc:
+            self._target.__exit__(type(exc), exc, exc.__traceback__)
+            raise
+        self.stats["bytes"] = len(header)
+        self._thread = threading.Thread(target=self._work, name="dmeda-csv-writer", daemon=True)
+        self._thread.start()
+
+    def __enter__(self) -> CSVStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if not self._closed:
+            self.abort()
+
+    def rows_ready(self, rows: int) -> None:
+        """Rows ``0 .. rows-1`` are final: the writer may format them.
+
+        Parameters
+        ----------
+        rows : int
+            Leading rows that will not change any more.
+
+        Raises
+        ------
+        DivergenceError, OSError
+            What stopped the writer (a non-finite value, a failed write).
+        """
+        if self._error is not None:
+            raise self._error
+        with self._cond:
+            if rows > self._ready:
+                self._ready = min(int(rows), self._n)
+                self._cond.notify()
+
+    def close(self, rows: int) -> None:
+        """End the table after *rows* rows: format what is left, wait, rename into place.
+
+        Parameters
+        ----------
+        rows : int
+            Rows of the table (at least those said ready, at most the columns' length).
+
+        Raises
+        ------
+        DivergenceError, OSError
+            What stopped the writer; the temporary is removed.
+        ValueError
+            *rows* outside the ready rows and the columns' length.
+        """
+        if self._closed:
+            raise ValueError("the CSV stream is closed")
+        if not self._ready <= rows <= self._n:
+            self.abort()
+            raise ValueError(f"a table of {rows} rows: {self._ready} are written, {self._n} at most")
+        began = time.perf_counter()
+        with self._cond:
+            self._end = int(rows)
+            self._cond.notify()
+        self._thread.join()
+        self.stats["close_wait_seconds"] = time.perf_counter() - began
+        if self._error is not None:
+            self.abort()
+            raise self._error
+        self._closed = True
+        try:
+            self._fh.close()
+        except BaseException as exc:
+            self._target.__exit__(type(exc), exc, exc.__traceback__)
+            raise
+        self._target.__exit__(None, None, None)
+        self.stats["rows"] = int(rows)
+
+    def abort(self) -> None:
+        """Stop the writer and remove the temporary (nothing is left of the table)."""
+        with self._cond:
+            self._aborted = True
+            self._cond.notify()
+        self._thread.join()
+        if self._closed:
+            return
+        self._closed = True
+        self._fh.close()
+        stop = _Aborted("the CSV stream was abandoned")
+        with contextlib.suppress(_Aborted):
+            self._target.__exit__(_Aborted, stop, None)
+
+    def _work(self) -> None:
+        cpu, done = time.thread_time(), 0
+        try:
+            while True:
+                with self._cond:
+                    while not self._aborted and self._end < 0 and self._ready <= done:
+                        self._cond.wait()
+                    if self._aborted:
+                        return
+                    end = self._end
+                    r1 = self._ready if end < 0 else end
+                if r1 > done:
+                    self._write(done, r1)
+                    done = r1
+                if end >= 0 and done >= end:
+                    return
+        except BaseException as exc:  # noqa: BLE001 - handed to the producer (rows_ready/close)
+            self._error = exc
+        finally:
+            self.stats["writer_cpu_seconds"] = time.thread_time() - cpu
+
+    def _write(self, r0: int, r1: int) -> None:
+        """Format rows ``r0:r1`` and append them (stops between blocks when aborted)."""
+        if self._direct:
+            pieces = self._blocks.rows(self._columns, True, r0, r1)
+        else:
+            arrays, numeric = _prepared(dict(enumerate(c[r0:r1] for c in self._columns)))
+            pieces = self._blocks.rows(arrays, numeric, 0, r1 - r0, row0=r0)
+        for piece in pieces:
+            if self._aborted:
+                return
+            self._fh.write(piece)
+            self.stats["bytes"] += len(piece)
+        self.stats["batches"] += 1
+
+
+def _python_rows(names: list[str], arrays: list[np.ndarray], r0: int, r1: int, row0: int = 0) -> str:
     """Rows ``r0:r1`` by Python's formatting (``repr`` of each float: the shortest exact digits)."""
     fmts, lists = [], []
     for j, full in enumerate(arrays):
@@ -247,7 +480,7 @@ def _python_rows(names: list[str], arrays: list[np.ndarray], r0: int, r1: int) -
         if a.dtype.kind == "f":
             finite = np.isfinite(a)
             if not finite.all():
-                _refuse_nonfinite(names, arrays, r0 + int(np.argmin(finite)), j)
+                _refuse_nonfinite(names, arrays, r0 + int(np.argmin(finite)), j, row0)
             fmts.append("%r")
             lists.append(a.tolist())
         elif a.dtype.kind in "iu":

@@ -8,6 +8,7 @@ copies. See :mod:`.system` for the master algorithm.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from typing import Any
@@ -20,12 +21,14 @@ from dmeda_ctrl.errors import FMUInputError
 from .adapter import FMUStop
 from .blocks import Block, FMUBlock
 from .cloop import CompiledLoop, compiled_loop
+from .csvwrite import CSVStream
 from .events import MEIntegrator
 from .native import NativeBlock, SignalBlock
 from .parallel import ParallelStepper, sources_of
 from .plan import RunPlan, SystemParts, pull_send
-from .results import SystemResult, check_finite, wall_check
+from .results import SystemResult, check_finite, wall_check, write_columns
 from .stage import StagePart
+from .values import flat_columns
 
 __all__ = ["run_system", "build_result"]
 
@@ -34,7 +37,12 @@ _CHECK_EVERY = 256
 
 
 def run_system(
-    system: SystemParts, t0: float, h: float, n_steps: int, h_last: float | None = None
+    system: SystemParts,
+    t0: float,
+    h: float,
+    n_steps: int,
+    h_last: float | None = None,
+    csv: str | os.PathLike[str] | None = None,
 ) -> SystemResult:
     """Prepare, initialise and run *system* (see :meth:`System.run`).
 
@@ -48,6 +56,10 @@ def run_system(
         Communication steps.
     h_last : float, optional
         Length of the last step (default *h*): shorter to end at the stop time.
+    csv : path, optional
+        A ``.csv`` file written while stepping (:class:`~dmeda_ctrl.fmu.csvwrite.CSVStream`,
+        fed after each checked chunk of steps), renamed into place when the run ends complete
+        or terminated by an FMU, removed when it diverges, raises or ends by a discarded step.
 
     Returns
     -------
@@ -61,25 +73,69 @@ def run_system(
     recs: list[tuple[str, np.ndarray, np.ndarray]] = []
     k_done = -1
     cpu = time.process_time()
+    stream: CSVStream | None = None
     try:
-        _initialise(plan)
-        for b in plan.blocks:
-            if isinstance(b, FMUBlock) and b.integrator is not None:
-                b.integrator.set_wall_limit(wall, system.options.timeout)
-        recs = plan.records()
-        cpu = time.process_time()
-        if system.options.coupling == "stage":
-            k_done, stopped, loop_s = _loop_stage(plan, recs, wall)
-        else:
-            k_done, stopped, loop_s = _loop_zoh(plan, recs, wall)
-    except FMUStop as stop:
-        if k_done < 0 and not recs:
-            raise
-        stopped = {"kind": stop.kind, "instance": stop.instance, "t": stop.t, "message": str(stop)}
-        loop_s = time.perf_counter() - wall
-    result = build_result(plan, recs, k_done, stopped, loop_s, time.perf_counter() - wall)
-    result.meta["loop_cpu_seconds"] = time.process_time() - cpu
+        try:
+            _initialise(plan)
+            for b in plan.blocks:
+                if isinstance(b, FMUBlock) and b.integrator is not None:
+                    b.integrator.set_wall_limit(wall, system.options.timeout)
+            recs = plan.records()
+            stream = _open_stream(csv, plan, recs) if csv is not None else None
+            on_rows = stream.rows_ready if stream is not None else _no_rows
+            cpu = time.process_time()
+            if system.options.coupling == "stage":
+                k_done, stopped, loop_s = _loop_stage(plan, recs, wall, on_rows)
+            else:
+                k_done, stopped, loop_s = _loop_zoh(plan, recs, wall, on_rows)
+        except FMUStop as stop:
+            if k_done < 0 and not recs:
+                raise
+            stopped = {"kind": stop.kind, "instance": stop.instance, "t": stop.t, "message": str(stop)}
+            loop_s = time.perf_counter() - wall
+        result = build_result(plan, recs, k_done, stopped, loop_s, time.perf_counter() - wall)
+        result.meta["loop_cpu_seconds"] = time.process_time() - cpu
+        if csv is not None:
+            result.meta["csv"] = _finish_csv(csv, stream, result)
+            stream = None
+            result.meta["wall_seconds"] = time.perf_counter() - wall
+    finally:
+        if stream is not None:
+            stream.abort()  # diverged or raised: nothing is left of the table
     return result
+
+
+def _no_rows(rows: int) -> None:
+    return None
+
+
+def _open_stream(csv: str | os.PathLike[str], plan: RunPlan, recs: list[Any]) -> CSVStream | None:
+    """A :class:`CSVStream` over views of the record arrays (None if a column is not one)."""
+    by_key = {key: arr for key, _, arr in recs}
+    outputs, _ = _named(plan, by_key, plan.n + 1, copy=False)
+    columns = {"time": plan.grid, **flat_columns(outputs.items())}
+    sources = [plan.grid, *by_key.values()]
+    sources += [b.table for b in plan.blocks if isinstance(b, SignalBlock)]
+    # a copy is freshly allocated: it cannot overlap a source, so the rows filled later are seen
+    if not all(any(np.may_share_memory(c, src) for src in sources) for c in columns.values()):
+        return None
+    return CSVStream(csv, columns)
+
+
+def _finish_csv(
+    csv: str | os.PathLike[str], stream: CSVStream | None, result: SystemResult
+) -> dict[str, Any]:
+    """Close the stream (or write after the run); a discarded run writes nothing. Its facts."""
+    discarded = result.stopped is not None and result.stopped["kind"] == "discard"
+    if discarded:
+        if stream is not None:
+            stream.abort()
+        return {"path": os.fspath(csv), "written": False, "streamed": stream is not None}
+    if stream is None:
+        write_columns(csv, result.columns())
+        return {"path": os.fspath(csv), "written": True, "streamed": False}
+    stream.close(result.time.size)
+    return {"path": os.fspath(csv), "written": True, "streamed": True, **stream.stats}
 
 
 def _initialise(plan: RunPlan) -> None:
@@ -92,7 +148,9 @@ def _initialise(plan: RunPlan) -> None:
         b.finish_initialization()
 
 
-def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[str, Any] | None, float]:
+def _loop_zoh(
+    plan: RunPlan, recs: list[Any], wall: float, on_rows: Callable[[int], None]
+) -> tuple[int, dict[str, Any] | None, float]:
     exchange = plan.exchange_calls()
     gs = plan.system.options.order == "gauss-seidel"
     seq = [b for b in (_sequence(plan) if gs else plan.blocks) if not isinstance(b, SignalBlock)]
@@ -108,7 +166,7 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
     loop, why = compiled_loop(plan, recs, seq, [gs or b.name not in ft for b in seq], gs)
     plan.loop_kind = "compiled" if loop is not None else f"python ({why})"
     if loop is not None:
-        return _loop_compiled(plan, loop, recs, wall, (exchange, rec_pairs, pre, advance))
+        return _loop_compiled(plan, loop, recs, wall, (exchange, rec_pairs, pre, advance), on_rows)
     started = time.perf_counter()
     last, k, i = -1, 0, 0
     try:
@@ -133,6 +191,7 @@ def _loop_zoh(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[st
             if not (k + 1) % _CHECK_EVERY:
                 check_finite(plan.grid, floats, k)
                 wall_check(wall, timeout, t + h)
+                on_rows(k + 1)  # rows 0..k are checked and final
         t = t0 + n * h if short_k < 0 else float(plan.grid[n])
         for f in exchange:
             f(n, t)
@@ -181,9 +240,14 @@ def _rest(pre: list[Any], advance: list[Any], i: int) -> Callable[[int, float, f
 
 
 def _loop_compiled(
-    plan: RunPlan, loop: CompiledLoop, recs: list[Any], wall: float, python: tuple[Any, ...]
+    plan: RunPlan,
+    loop: CompiledLoop,
+    recs: list[Any],
+    wall: float,
+    python: tuple[Any, ...],
+    on_rows: Callable[[int], None],
 ) -> tuple[int, dict[str, Any] | None, float]:
-    """The Jacobi loop in C, in chunks of :data:`_CHECK_EVERY` steps (checks between them)."""
+    """The Jacobi loop in C, in chunks of :data:`_CHECK_EVERY` steps (checks, then *on_rows*, between them)."""
     exchange, rec_pairs, pre, advance = python
     floats = {key: arr for key, _, arr in recs if arr.dtype.kind == "f"}
     timeout = plan.system.options.timeout
@@ -194,6 +258,7 @@ def _loop_compiled(
             loop.run(k0, k1)
             check_finite(plan.grid, floats, k1 if k1 == n else k1 - 1)
             wall_check(wall, timeout, plan.t0 + k1 * plan.h)
+            on_rows(k1)  # rows 0..k1-1 are checked and final (row n: at the end)
         if n == 0:
             loop.run(0, 0)
             check_finite(plan.grid, floats, 0)
@@ -277,7 +342,9 @@ def _noop(k: int, t: float) -> None:
     return None
 
 
-def _loop_stage(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[str, Any] | None, float]:
+def _loop_stage(
+    plan: RunPlan, recs: list[Any], wall: float, on_rows: Callable[[int], None]
+) -> tuple[int, dict[str, Any] | None, float]:
     """Monolithic RK4 over all continuous states, values exchanged at every stage."""
     part = StagePart(plan)
     o = plan.system.options
@@ -309,6 +376,7 @@ def _loop_stage(plan: RunPlan, recs: list[Any], wall: float) -> tuple[int, dict[
             if not (k + 1) % _CHECK_EVERY:
                 check_finite(plan.grid, floats, k)
                 wall_check(wall, o.timeout, t + plan.h)
+                on_rows(k + 1)
     except FMUStop as stop:
         return last, _stop(stop), time.perf_counter() - started
     check_finite(plan.grid, floats, plan.n)
@@ -344,29 +412,7 @@ def build_result(
         The communication times, outputs and native states, and how the run ended.
     """
     n = k_done + 1
-    by_key = {key: arr[:n] for key, _, arr in recs}
-    outputs: dict[str, np.ndarray] = {}
-    states: dict[str, np.ndarray] = {}
-    for b in plan.blocks:
-        if isinstance(b, FMUBlock):
-            for key, buf in b.record_columns():
-                arr = by_key.get(key)
-                for v in buf.variables:
-                    if arr is None:
-                        continue
-                    col = arr[:, buf.offsets[v.name]]
-                    outputs[f"{b.name}.{v.name}"] = (
-                        col.reshape((n, *v.shape)) if v.shape else col[:, 0].copy()
-                    )
-        elif isinstance(b, NativeBlock):
-            y = by_key.get(f"{b.name}:y")
-            for i, o in enumerate(b.output_names):
-                outputs[f"{b.name}.{o}"] = y[:, i].copy() if y is not None else np.zeros(n)
-            x = by_key.get(f"{b.name}:x")
-            states[b.name] = x.copy() if x is not None else np.zeros((n, 0))
-        elif isinstance(b, SignalBlock):
-            for i, o in enumerate(b.output_names):
-                outputs[f"{b.name}.{o}"] = b.table[:n, i].copy()
+    outputs, states = _named(plan, {key: arr[:n] for key, _, arr in recs}, n, copy=True)
     steps = max(k_done, 0)
     opts = plan.system.options
     meta = {
@@ -388,6 +434,40 @@ def build_result(
     if plan.loops:
         meta["algebraic_loops"] = _loop_meta(plan)
     return SystemResult(plan.grid[:n].copy(), outputs, states, stopped, meta)
+
+
+def _named(
+    plan: RunPlan, by_key: dict[str, np.ndarray], n: int, copy: bool
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Outputs by ``instance.output`` and native states by block of the first *n* recorded rows.
+
+    With ``copy=False`` the arrays are views of the record arrays (and signal tables).
+    """
+    outputs: dict[str, np.ndarray] = {}
+    states: dict[str, np.ndarray] = {}
+    for b in plan.blocks:
+        if isinstance(b, FMUBlock):
+            for key, buf in b.record_columns():
+                arr = by_key.get(key)
+                for v in buf.variables:
+                    if arr is None:
+                        continue
+                    col = arr[:, buf.offsets[v.name]]
+                    if v.shape:
+                        outputs[f"{b.name}.{v.name}"] = col.reshape((n, *v.shape))
+                    else:
+                        outputs[f"{b.name}.{v.name}"] = col[:, 0].copy() if copy else col[:, 0]
+        elif isinstance(b, NativeBlock):
+            y = by_key.get(f"{b.name}:y")
+            for i, o in enumerate(b.output_names):
+                y_i = (y[:, i].copy() if copy else y[:, i]) if y is not None else np.zeros(n)
+                outputs[f"{b.name}.{o}"] = y_i
+            x = by_key.get(f"{b.name}:x")
+            states[b.name] = (x.copy() if copy else x) if x is not None else np.zeros((n, 0))
+        elif isinstance(b, SignalBlock):
+            for i, o in enumerate(b.output_names):
+                outputs[f"{b.name}.{o}"] = b.table[:n, i].copy() if copy else b.table[:n, i]
+    return outputs, states
 
 
 def _loop_meta(plan: RunPlan) -> list[dict[str, Any]]:

@@ -64,6 +64,7 @@ from __future__ import annotations
 import difflib
 import fnmatch
 import math
+import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -77,7 +78,7 @@ from .algebraic import find_algebraic_loop, find_loops
 from .blocks import Block, FMUBlock
 from .events import SOLVERS
 from .native import NativeBlock, SignalBlock
-from .results import SystemResult
+from .results import SystemResult, result_format
 from .runner import run_system
 
 __all__ = [
@@ -438,7 +439,13 @@ class System:
         targets[c.target] = c
 
     # ---- running ----------------------------------------------------------------------
-    def run(self, duration: float, step: float, start_time: float = 0.0) -> SystemResult:
+    def run(
+        self,
+        duration: float,
+        step: float,
+        start_time: float = 0.0,
+        csv: str | os.PathLike[str] | None = None,
+    ) -> SystemResult:
         """Co-simulate from *start_time* for *duration* at communication step *step*.
 
         Parameters
@@ -450,6 +457,13 @@ class System:
             Communication step [s].
         start_time : float
             Start time [s].
+        csv : path, optional
+            Write :meth:`SystemResult.columns` to this ``.csv`` file while stepping: each
+            checked chunk of recorded rows is formatted by a writer thread (on a second core,
+            beside the stepping) into a temporary file, renamed into place when the run ends
+            complete or terminated by an FMU; the same text as :meth:`SystemResult.to_csv`.
+            A divergence, an exception or a discarded step leaves no file.  Facts in
+            ``meta["csv"]``.
 
         Returns
         -------
@@ -460,8 +474,9 @@ class System:
         Raises
         ------
         FMUInputError
-            Bad times, or a shortened last step that a Co-Simulation FMU cannot take
-            (``canHandleVariableCommunicationStepSize="false"``), before anything runs.
+            Bad times, a shortened last step that a Co-Simulation FMU cannot take
+            (``canHandleVariableCommunicationStepSize="false"``), or a *csv* path whose
+            suffix is not ``.csv``, before anything runs.
         """
         duration = require_positive("duration", duration, error=FMUInputError)
         step = require_positive("step", step, error=FMUInputError)
@@ -481,9 +496,14 @@ class System:
                     "(canHandleVariableCommunicationStepSize is false); choose a step that divides "
                     "the duration"
                 )
+        if csv is not None and result_format(csv, "csv") != "csv":
+            raise FMUInputError(
+                f"csv={os.fspath(csv)!r}: the file written while stepping is a .csv "
+                "(write .npz or .mat after the run with SystemResult.to_csv)"
+            )
         if not self._checked:
             self.check()
-        return run_system(self, t0, step, n_steps, last)
+        return run_system(self, t0, step, n_steps, last, csv=csv)
 
 
 def last_step_length(t0: float, duration: float, step: float, n_steps: int) -> float:
