@@ -92,3 +92,23 @@ def test_unknown_formats_and_misplaced_options_exit_2_before_running(cli, tmp_pa
         proc = cli("fmu", "cosim", *argv)
         assert proc.returncode == 2 and message in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_a_csv_is_written_while_stepping_and_equals_the_after_run_writer(cli, tmp_path):
+    """600 steps (chunks of 256 streamed): the .csv is csv_bytes of the same run's .npz columns."""
+    from dmeda_ctrl.fmu.csvwrite import csv_bytes
+
+    toml = _robot_system(tmp_path)
+    csv, npz = tmp_path / "r.csv", tmp_path / "r.npz"
+    proc = cli("fmu", "cosim", "--system", toml, "--duration", "0.6", "--csv", str(csv), "--json")
+    assert proc.returncode == 0, proc.stderr
+    facts = json.loads(proc.stdout)["meta"]["csv"]
+    assert facts["streamed"] and facts["written"] and facts["rows"] == 601 and facts["path"] == str(csv)
+    proc = cli("fmu", "cosim", "--system", toml, "--duration", "0.6", "--csv", str(npz), "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert "csv" not in json.loads(proc.stdout)["meta"]  # .npz: written after the run
+    with np.load(npz) as data:
+        columns = {k: data[k] for k in data.files}
+    assert list(columns)[:2] == ["time", "plant.x"] and columns["time"].size == 601
+    assert csv.read_bytes() == csv_bytes(columns)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.csv", "r.npz", "robot.fmu", "sys.toml"]

@@ -5,11 +5,14 @@ from __future__ import annotations
 import csv
 import time
 
+import casadi as ca
 import numpy as np
 import pytest
 
 from dmeda_ctrl.errors import DivergenceError, SimulationError
+from dmeda_ctrl.fmu.native import NativeBlock
 from dmeda_ctrl.fmu.results import SystemResult, check_finite, wall_check
+from dmeda_ctrl.fmu.system import System, SystemOptions
 
 
 def test_check_finite_names_the_first_non_finite_row_and_its_array():
@@ -217,3 +220,109 @@ def test_blocks_of_rows_join_to_the_same_text_and_date_a_late_non_finite_value(m
     cols["x"][150] = -np.inf
     with pytest.raises(DivergenceError, match=r"\(-inf\) of x at t = 37\.5 s \(row 151\)"):
         [bytes(p) for p in csvwrite.csv_chunks(cols, chunk_bytes=200)]
+
+
+def _chain_run(path, duration, version=2, **options):
+    """VanDerPol → Feedthrough → Feedthrough (FMI 2 CS: the compiled loop), the CSV streamed."""
+    import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
+
+    from dmeda_ctrl.fmu.blocks import FMUBlock
+    from dmeda_ctrl.fmu.system import System, SystemOptions
+
+    ref = cache.reference_fmu
+    blocks = [FMUBlock(n, ref(m, version), interface="CS") for n, m in [("vdp", "VanDerPol")] + [
+        ("ft1", "Feedthrough"), ("ft2", "Feedthrough")]]  # fmt: skip
+    conns = [
+        ("vdp.x0", "ft1.Float64_continuous_input"),
+        ("ft1.Float64_continuous_output", "ft2.Float64_continuous_input"),
+        ("vdp.x1", "ft2.Float64_discrete_input"),
+    ]
+    with System(blocks, conns, options=SystemOptions(**options)) as s:
+        return s.run(duration, 1e-3, csv=path)
+
+
+@pytest.mark.parametrize("compiled_csv", [True, False], ids=["compiled", "python"])
+def test_a_run_streams_its_csv_byte_for_byte_as_to_csv(tmp_path, monkeypatch, compiled_csv):
+    """700 steps (two chunks of 256 and a partial one) and a 3-step run: the same bytes as csv_bytes."""
+    from dmeda_ctrl.fmu import csvwrite
+
+    if not compiled_csv:
+        monkeypatch.setattr(csvwrite, "_library", lambda: "switched off in the test")
+    res = _chain_run(tmp_path / "long.csv", 0.7)
+    assert res.meta["loop"] == "compiled" and res.time.size == 701
+    facts = res.meta["csv"]
+    assert facts["streamed"] and facts["written"] and facts["rows"] == 701
+    assert (tmp_path / "long.csv").read_bytes() == csvwrite.csv_bytes(res.columns())
+    assert len(res.columns()) == 7 and np.ptp(res.outputs["vdp.x0"]) > 0.1  # time and 6 Float64 outputs
+    short = _chain_run(tmp_path / "short.csv", 0.003)
+    assert short.time.size == 4 and (tmp_path / "short.csv").read_bytes() == csvwrite.csv_bytes(
+        short.columns()
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.csv", "short.csv"]
+
+
+def test_the_python_loop_and_stage_coupling_stream_too(tmp_path, monkeypatch):
+    from dmeda_ctrl.fmu.csvwrite import csv_bytes
+
+    monkeypatch.setenv("DMEDA_FMU_COMPILED_LOOP", "0")
+    res = _chain_run(tmp_path / "py.csv", 0.6, order="gauss-seidel")
+    assert res.meta["loop"].startswith("python") and res.meta["csv"]["streamed"]
+    assert (tmp_path / "py.csv").read_bytes() == csv_bytes(res.columns())
+    x, u, t, p = ca.SX.sym("x"), ca.SX.sym("u", 0), ca.SX.sym("t"), ca.SX.sym("p", 0)
+    decay = NativeBlock("d", ca.Function("decay", [x, u, t, p], [x, -x]), inputs=[], outputs=["y"],
+                        states=["x"], x0=[1.0])  # fmt: skip
+    with System([decay], [], options=SystemOptions(coupling="stage")) as s:
+        res = s.run(0.6, 1e-3, csv=tmp_path / "stage.csv")
+    assert res.time.size == 601 and (tmp_path / "stage.csv").read_bytes() == csv_bytes(res.columns())
+
+
+def test_a_run_stopped_by_an_fmu_keeps_its_rows_and_a_discarded_one_writes_nothing(tmp_path, monkeypatch):
+    """Stair terminates at t = 9 s after 900 steps (chunks streamed, then its last rows)."""
+    import dmeda_fmu_test_cache as cache
+
+    from dmeda_ctrl.fmu.blocks import FMUBlock
+    from dmeda_ctrl.fmu.csvwrite import csv_bytes
+
+    opts = SystemOptions(record=("m.counter",))
+    with System([FMUBlock("m", cache.reference_fmu("Stair", 2), interface="CS")], options=opts) as s:
+        res = s.run(12.0, 0.01, csv=tmp_path / "stair.csv")
+    assert res.meta["loop"] == "compiled" and res.stopped["kind"] == "terminate"
+    assert res.time[-1] == pytest.approx(9.0, abs=1e-9) and res.meta["csv"]["rows"] == res.time.size
+    text = (tmp_path / "stair.csv").read_bytes()
+    assert text == csv_bytes(res.columns()) and text.endswith(b",10\n")
+    block = FMUBlock("d", cache.discard_slave())
+    with System([block]) as s:
+        s.check()
+        original = block.adapter.instantiate
+
+        def instantiate_without_terminated_flag():  # as in test_fmu_system: fmi2Discard at t = 0.5 s
+            original()
+
+            def not_terminated(c, kind, ref):
+                ref._obj.value = 0
+                return 0
+
+            block.adapter._lib.functions["fmi2GetBooleanStatus"] = not_terminated
+
+        monkeypatch.setattr(block.adapter, "instantiate", instantiate_without_terminated_flag)
+        res = s.run(1.0, 0.1, csv=tmp_path / "discarded.csv")
+    assert res.stopped["kind"] == "discard" and res.meta["csv"] == {
+        "path": str(tmp_path / "discarded.csv"), "written": False, "streamed": True,
+    }  # fmt: skip
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["stair.csv"]
+
+
+def test_a_diverging_run_leaves_no_csv_and_other_suffixes_are_refused(tmp_path):
+    """x' = x² from x = 1 blows up at t = 1 s: chunks were streamed, the temporary goes."""
+    from dmeda_ctrl.errors import FMUInputError
+
+    x, u, t, p = ca.SX.sym("x"), ca.SX.sym("u", 0), ca.SX.sym("t"), ca.SX.sym("p", 0)
+    f = ca.Function("blowup", [x, u, t, p], [x, x**2])
+    block = NativeBlock("b", f, inputs=[], outputs=["y"], states=["x"], x0=[1.0])
+    with System([block]) as s:
+        with pytest.raises(DivergenceError, match=r"diverged at t = .* s: non-finite value of b:y") as err:
+            s.run(3.0, 1e-3, csv=tmp_path / "r.csv")
+        assert 0.9 < err.value.t < 1.1
+        with pytest.raises(FMUInputError, match=r"the file written while stepping is a \.csv"):
+            s.run(0.1, 1e-3, csv=tmp_path / "r.npz")
+    assert list(tmp_path.iterdir()) == []

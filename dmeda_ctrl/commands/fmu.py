@@ -539,6 +539,7 @@ def _show(v: Any) -> str:
 
 
 def _system(args: argparse.Namespace, config: Any) -> int:
+    from ..fmu.results import result_format
     from ..fmu.systemfile import load_system
 
     if args.fmu:
@@ -565,7 +566,8 @@ def _system(args: argparse.Namespace, config: Any) -> int:
         step = args.step if args.step is not None else defaults.get("step", 1e-3)
         units = _units(system) if args.plot or args.out else {}
         start_time = float(defaults.get("start_time", 0.0))
-        res = system.run(duration, step, start_time=start_time)
+        streamed = args.csv if args.csv and result_format(args.csv) == "csv" else None
+        res = system.run(duration, step, start_time=start_time, csv=streamed)  # .csv: while stepping
         discarded = res.stopped is not None and res.stopped["kind"] == "discard"
         if args.export_ssp and not discarded:
             system.to_ssp(args.export_ssp, duration, step, start_time)
@@ -578,7 +580,7 @@ def _system(args: argparse.Namespace, config: Any) -> int:
         "ssp": args.export_ssp,
     }
     if not discarded:
-        _write_outputs(args, res, units)
+        _write_outputs(args, res, units, csv_written=streamed is not None)
     if res.stopped is not None:
         sys.stderr.write(f"dmeda fmu cosim: stopped early: {res.stopped['message']}\n")
 
@@ -625,9 +627,9 @@ def _units(system: Any) -> dict[str, str]:
     return signal_units(system.blocks.values(), system.connections)
 
 
-def _write_outputs(args: argparse.Namespace, res: Any, units: dict[str, str]) -> None:
-    """``--csv``, ``--plot`` and ``--out`` of a system run (each refuses a non-finite value)."""
-    if args.csv:
+def _write_outputs(args: argparse.Namespace, res: Any, units: dict[str, str], csv_written: bool) -> None:
+    """``--csv`` (.npz/.mat; a .csv was written while stepping), ``--plot`` and ``--out`` of a system run."""
+    if args.csv and not csv_written:
         _write_csv(args.csv, res.columns())
     if args.plot:
         from ..fmu.cosim_report import write_plot
