@@ -195,6 +195,8 @@ def test_fmu_peer_rows_name_each_engine():
         "dmeda_to_libcosim": 0.5,
         "csv_fraction_of_stepping": None,
         "csv_values_per_second": None,
+        "csv_stream_added_wall_fraction": None,
+        "csv_stream_added_cpu_fraction": None,
         "fmpy_vs_dmeda_max_difference": 0.0,
     }
     assert rows[1]["libcosim_us_per_step"] is None and rows[1]["dmeda_to_libcosim"] is None

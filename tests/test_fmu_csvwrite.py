@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -94,7 +96,9 @@ def test_a_writer_error_reaches_the_producer_at_its_next_call(tmp_path):
     full["x"][50] = np.inf
     stream = csvwrite.CSVStream(tmp_path / "r.csv", full)
     stream.rows_ready(100)
-    stream._thread.join(timeout=10)  # the writer has failed on row 51 by now
+    deadline = time.monotonic() + 30
+    while stream._error is None and time.monotonic() < deadline:  # the writer fails on row 51
+        time.sleep(1e-3)
     with pytest.raises(DivergenceError, match=r"\(inf\) of x at t = 0\.05 s \(row 51\)"):
         stream.rows_ready(100)
     stream.abort()

@@ -453,6 +453,8 @@ def _peer_rows(peers: dict[str, Any]) -> list[dict[str, Any]]:
                 "dmeda_to_libcosim": row.get("ratio_to_libcosim"),
                 "csv_fraction_of_stepping": row.get("csv_fraction_of_stepping"),
                 "csv_values_per_second": row.get("csv_values_per_second"),
+                "csv_stream_added_wall_fraction": row.get("csv_stream_added_wall_fraction"),
+                "csv_stream_added_cpu_fraction": row.get("csv_stream_added_cpu_fraction"),
                 "fmpy_vs_dmeda_max_difference": row["fmpy_vs_dmeda_max_difference"],
             }
         )

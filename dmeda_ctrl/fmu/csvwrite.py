@@ -19,6 +19,7 @@ fallback, slower (measured by ``dmeda bench fmu``, ``csv_fraction_of_stepping``)
 
 from __future__ import annotations
 
+import _thread
 import atexit
 import contextlib
 import ctypes
@@ -287,14 +288,15 @@ class CSVStream:
 
     The columns are arrays of the table's full length, filled row by row in order (the record
     arrays of a run).  :meth:`rows_ready` says how many leading rows are final; the writer
-    thread formats them (the compiled formatter releases the GIL, so on a second core this
-    overlaps the producer's work) and appends them to a temporary file beside *path*.
-    :meth:`close` formats the rest, waits and renames the file into place; :meth:`abort`
-    stops the writer and removes the temporary.  The text is byte for byte that of
-    :func:`csv_bytes` of the first *rows* rows.  A NaN or infinity is refused when its block
-    is formatted, before any of its text is written: the stream stops and :meth:`close`
-    (or the next :meth:`rows_ready`) raises :class:`~dmeda_ctrl.errors.DivergenceError`
-    with the temporary removed.
+    thread formats them, a block of at most :data:`CHUNK_BYTES` at a time (the compiled
+    formatter releases the GIL, so on a second core this overlaps the producer's work), and
+    appends them to a temporary file beside *path*.  :meth:`close` formats the rows the
+    writer has not taken on the calling thread (while the writer finishes its block), appends
+    them and renames the file into place; :meth:`abort` stops the writer and removes the
+    temporary.  The text is byte for byte that of :func:`csv_bytes` of the first *rows* rows.
+    A NaN or infinity is refused when its block is formatted, before any of its text is
+    written: the stream stops and :meth:`close` (or the next :meth:`rows_ready`) raises
+    :class:`~dmeda_ctrl.errors.DivergenceError` with the temporary removed.
 
     Parameters
     ----------
@@ -308,9 +310,9 @@ class CSVStream:
     Attributes
     ----------
     stats : dict
-        After :meth:`close`: ``rows``, ``bytes``, ``batches`` (formatting rounds of the
-        writer), ``writer_cpu_seconds`` (CPU time of the writer thread) and
-        ``close_wait_seconds`` (wall time :meth:`close` waited for the writer).
+        After :meth:`close`: ``rows``, ``bytes``, ``batches`` (blocks the writer formatted),
+        ``writer_cpu_seconds`` (CPU time of the writer thread), ``tail_rows`` (rows
+        :meth:`close` formatted itself) and ``close_wait_seconds`` (wall time of :meth:`close`).
 
     Examples
     --------
@@ -339,9 +341,13 @@ class CSVStream:
             raise ValueError(f"CSV columns differ in length: {sorted({a.size for a in self._columns})}")
         # float64/int64 columns are formatted in place; others are converted block by block
         self._direct = all(a.dtype in (np.float64, np.int64) for a in self._columns)
-        self._blocks = _Blocks(self.names, chunk_bytes, self._n)
+        self._writer_blocks = _Blocks(self.names, chunk_bytes, self._n)
+        self._tail_blocks = _Blocks(self.names, chunk_bytes, self._n)
         self._cond = threading.Condition()
-        self._ready, self._end, self._aborted, self._closed = 0, -1, False, False
+        # rows [0, _taken) are the writer's (written, or its current block while _busy)
+        self._ready, self._taken, self._busy = 0, 0, False
+        self._stop: str | None = None  # "close" (the closing thread takes the rest) or "abort"
+        self._closed = False
         self._error: BaseException | None = None
         self.stats: dict[str, Any] = {"rows": 0, "bytes": 0, "batches": 0, "writer_cpu_seconds": 0.0}
         self._target = atomic_path(path)
@@ -354,8 +360,9 @@ class CSVStream:
             self._target.__exit__(type(exc), exc, exc.__traceback__)
             raise
         self.stats["bytes"] = len(header)
-        self._thread = threading.Thread(target=self._work, name="dmeda-csv-writer", daemon=True)
-        self._thread.start()
+        # not threading.Thread: its start() waits until the new thread runs, milliseconds on
+        # a busy machine; the writer needs no join (close/abort wait for its block only)
+        _thread.start_new_thread(self._work, ())
 
     def __enter__(self) -> CSVStream:
         return self
@@ -379,13 +386,13 @@ class CSVStream:
         """
         if self._error is not None:
             raise self._error
-        with self._cond:
-            if rows > self._ready:
+        if rows > self._ready:
+            with self._cond:
                 self._ready = min(int(rows), self._n)
-                self._cond.notify()
+                self._cond.notify_all()
 
     def close(self, rows: int) -> None:
-        """End the table after *rows* rows: format what is left, wait, rename into place.
+        """End the table after *rows* rows: format what the writer has not taken, rename into place.
 
         Parameters
         ----------
@@ -395,7 +402,7 @@ class CSVStream:
         Raises
         ------
         DivergenceError, OSError
-            What stopped the writer; the temporary is removed.
+            What stopped the writer or the rest; the temporary is removed.
         ValueError
             *rows* outside the ready rows and the columns' length.
         """
@@ -406,28 +413,38 @@ class CSVStream:
             raise ValueError(f"a table of {rows} rows: {self._ready} are written, {self._n} at most")
         began = time.perf_counter()
         with self._cond:
-            self._end = int(rows)
-            self._cond.notify()
-        self._thread.join()
-        self.stats["close_wait_seconds"] = time.perf_counter() - began
+            self._stop = "close"
+            start = self._taken
+            self._cond.notify_all()
+        try:  # the rest, formatted here while the writer finishes its block
+            tail = [bytes(p) for p in self._pieces(self._tail_blocks, start, int(rows))]
+        except BaseException:
+            self.abort()
+            raise
+        self._wait_idle()
         if self._error is not None:
             self.abort()
             raise self._error
         self._closed = True
         try:
+            for piece in tail:
+                self._fh.write(piece)
+                self.stats["bytes"] += len(piece)
             self._fh.close()
         except BaseException as exc:
+            self._fh.close()
             self._target.__exit__(type(exc), exc, exc.__traceback__)
             raise
         self._target.__exit__(None, None, None)
-        self.stats["rows"] = int(rows)
+        self.stats.update(rows=int(rows), tail_rows=int(rows) - start)
+        self.stats["close_wait_seconds"] = time.perf_counter() - began
 
     def abort(self) -> None:
         """Stop the writer and remove the temporary (nothing is left of the table)."""
         with self._cond:
-            self._aborted = True
-            self._cond.notify()
-        self._thread.join()
+            self._stop = "abort"
+            self._cond.notify_all()
+        self._wait_idle()
         if self._closed:
             return
         self._closed = True
@@ -436,40 +453,45 @@ class CSVStream:
         with contextlib.suppress(_Aborted):
             self._target.__exit__(_Aborted, stop, None)
 
-    def _work(self) -> None:
-        cpu, done = time.thread_time(), 0
-        try:
-            while True:
-                with self._cond:
-                    while not self._aborted and self._end < 0 and self._ready <= done:
-                        self._cond.wait()
-                    if self._aborted:
-                        return
-                    end = self._end
-                    r1 = self._ready if end < 0 else end
-                if r1 > done:
-                    self._write(done, r1)
-                    done = r1
-                if end >= 0 and done >= end:
-                    return
-        except BaseException as exc:  # noqa: BLE001 - handed to the producer (rows_ready/close)
-            self._error = exc
-        finally:
-            self.stats["writer_cpu_seconds"] = time.thread_time() - cpu
+    def _wait_idle(self) -> None:
+        """Wait until the writer is between blocks (it takes no new one once stopped)."""
+        with self._cond:
+            while self._busy:
+                self._cond.wait()
 
-    def _write(self, r0: int, r1: int) -> None:
-        """Format rows ``r0:r1`` and append them (stops between blocks when aborted)."""
+    def _work(self) -> None:
+        while True:
+            with self._cond:
+                while self._stop is None and self._ready <= self._taken:
+                    self._cond.wait()
+                if self._stop is not None:
+                    return
+                r0 = self._taken
+                r1 = min(self._ready, r0 + self._writer_blocks.per_block)
+                self._taken, self._busy = r1, True
+            cpu = time.thread_time()
+            try:
+                for piece in self._pieces(self._writer_blocks, r0, r1):
+                    self._fh.write(piece)
+                    self.stats["bytes"] += len(piece)
+                self.stats["batches"] += 1
+            except BaseException as exc:  # noqa: BLE001 - handed to the producer (rows_ready/close)
+                self._error = exc
+            with self._cond:
+                self.stats["writer_cpu_seconds"] += time.thread_time() - cpu
+                self._busy = False
+                self._cond.notify_all()
+                if self._error is not None:
+                    return
+
+    def _pieces(self, blocks: _Blocks, r0: int, r1: int) -> Iterator[Any]:
+        """The text of rows ``r0:r1`` (formatted in place, or converted first)."""
+        if r1 <= r0:
+            return iter(())
         if self._direct:
-            pieces = self._blocks.rows(self._columns, True, r0, r1)
-        else:
-            arrays, numeric = _prepared(dict(enumerate(c[r0:r1] for c in self._columns)))
-            pieces = self._blocks.rows(arrays, numeric, 0, r1 - r0, row0=r0)
-        for piece in pieces:
-            if self._aborted:
-                return
-            self._fh.write(piece)
-            self.stats["bytes"] += len(piece)
-        self.stats["batches"] += 1
+            return blocks.rows(self._columns, True, r0, r1)
+        arrays, numeric = _prepared(dict(enumerate(c[r0:r1] for c in self._columns)))
+        return blocks.rows(arrays, numeric, 0, r1 - r0, row0=r0)
 
 
 def _python_rows(names: list[str], arrays: list[np.ndarray], r0: int, r1: int, row0: int = 0) -> str:

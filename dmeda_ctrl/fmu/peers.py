@@ -21,6 +21,11 @@ Engines:
 
 Times are CPU seconds of the stepping loop (``time.process_time``, all threads), best of
 *repeats* interleaved rounds; wall-clock µs/step beside.
+
+The result CSV: its CPU time when written after the run, and what writing it while stepping
+(a writer thread, :meth:`System.run` with ``csv=``) adds to the run's wall and CPU time,
+medians of pairs with and without it interleaved with the rounds (:func:`stream_cost`),
+beside the machine's load average.
 """
 
 from __future__ import annotations
@@ -47,6 +52,7 @@ __all__ = [
     "robot_system",
     "chain_system",
     "run_dmeda",
+    "stream_cost",
     "run_fmpy",
     "run_libcosim",
     "peer_benchmark",
@@ -140,7 +146,9 @@ def _timed(fn: Any, steps: int) -> dict[str, Any]:
     return {"cpu_seconds": cpu, "wall_seconds": wall, "steps": steps, "values": out}
 
 
-def run_dmeda(spec: PeerSystem, duration: float, step: float, csv: Path | None = None) -> dict[str, Any]:
+def run_dmeda(
+    spec: PeerSystem, duration: float, step: float, csv: Path | None = None, stream: Path | None = None
+) -> dict[str, Any]:
     """The system in a :class:`~dmeda_ctrl.fmu.system.System` (CPU time of its stepping loop).
 
     Parameters
@@ -149,25 +157,36 @@ def run_dmeda(spec: PeerSystem, duration: float, step: float, csv: Path | None =
     duration, step : float
         Simulated time and communication step [s].
     csv : path, optional
-        Also write the recorded result there (:meth:`SystemResult.to_csv`) and time it (the
-        least CPU time of three writes).
+        Also write the recorded result there after the run (:meth:`SystemResult.to_csv`) and
+        time it (the least CPU time of three writes).
+    stream : path, optional
+        Write the CSV while stepping (``System.run(csv=stream)``, the writer thread).
 
     Returns
     -------
     dict
-        ``cpu_seconds``, ``wall_seconds``, ``steps``, ``values`` (connected sources' histories);
-        with *csv* ``csv_cpu_seconds`` and ``csv_columns``.
+        ``cpu_seconds``, ``wall_seconds`` (the stepping loop; CPU of all threads),
+        ``run_cpu_seconds``, ``run_wall_seconds`` (the whole :meth:`System.run`, the CSV's
+        rename included), ``steps``, ``values`` (connected sources' histories); with *csv*
+        ``csv_cpu_seconds``, ``csv_columns`` and ``csv_rows``; with *stream* ``stream``
+        (the writer's facts, ``meta["csv"]``).
     """
     blocks = [FMUBlock(n, p, interface="CS") for n, p in spec.fmus.items()]
     with System(blocks, spec.connections, start=dict(spec.start), options=SystemOptions()) as s:
-        res = s.run(duration, step)
+        began, cpu = time.perf_counter(), time.process_time()
+        res = s.run(duration, step, csv=stream)
+        run_cpu, run_wall = time.process_time() - cpu, time.perf_counter() - began
     sources = sorted({src for src, _ in spec.connections})
     out = {
         "cpu_seconds": res.meta["loop_cpu_seconds"],
         "wall_seconds": res.meta["loop_seconds"],
+        "run_cpu_seconds": run_cpu,
+        "run_wall_seconds": run_wall,
         "steps": res.meta["steps"],
         "values": {n: res.outputs[n] for n in sources},
     }
+    if stream is not None:
+        out["stream"] = res.meta["csv"]
     if csv is not None:  # the least CPU time of three writes (one costs about a millisecond)
         best = float("inf")
         for _ in range(3):
@@ -177,6 +196,52 @@ def run_dmeda(spec: PeerSystem, duration: float, step: float, csv: Path | None =
         out["csv_cpu_seconds"] = best
         out["csv_columns"] = len(res.columns())
         out["csv_rows"] = int(res.time.size)
+    return out
+
+
+def stream_cost(
+    spec: PeerSystem, duration: float, step: float, csv: Path, pairs: int = 3
+) -> list[dict[str, float]]:
+    """What writing the CSV while stepping adds, from *pairs* runs with and without it, interleaved.
+
+    Each pair runs the system without a result file and with ``--csv`` streamed (the order
+    alternating between pairs) and compares the whole runs.
+
+    Parameters
+    ----------
+    spec : PeerSystem
+    duration, step : float
+        Simulated time and communication step [s].
+    csv : path
+        The streamed CSV (overwritten by every run).
+    pairs : int
+        Runs of each kind.
+
+    Returns
+    -------
+    list of dict
+        Per pair: ``added_wall_fraction`` (wall time the CSV adds to the run over the stepping
+        loop's wall time without it), ``added_cpu_fraction`` (CPU time of all threads it adds
+        over the loop's CPU time), ``writer_cpu_fraction`` (the writer thread's CPU time over
+        the loop's) and ``close_wait_fraction`` (the wait for the writer after the last step
+        over the loop's wall time).
+    """
+    out = []
+    for i in range(max(1, int(pairs))):
+        kinds = (None, csv) if i % 2 == 0 else (csv, None)
+        runs = {k: run_dmeda(spec, duration, step, stream=k) for k in kinds}
+        plain, streamed = runs[None], runs[csv]
+        facts = streamed["stream"]
+        out.append(
+            {
+                "added_wall_fraction": (streamed["run_wall_seconds"] - plain["run_wall_seconds"])
+                / plain["wall_seconds"],
+                "added_cpu_fraction": (streamed["run_cpu_seconds"] - plain["run_cpu_seconds"])
+                / plain["cpu_seconds"],
+                "writer_cpu_fraction": facts["writer_cpu_seconds"] / plain["cpu_seconds"],
+                "close_wait_fraction": facts["close_wait_seconds"] / plain["wall_seconds"],
+            }
+        )
     return out
 
 
@@ -420,9 +485,15 @@ def peer_benchmark(
     -------
     dict
         Per system: ``us_per_step`` and ``wall_us_per_step`` per engine, ``ratio_to_libcosim``,
-        ``csv_fraction_of_stepping`` (CPU time of writing dmeda's result as CSV, atomically,
-        over its stepping loop's, target ≤ 0.2), ``csv_columns`` and ``csv_values_per_second``;
-        ``csv_formatter`` (``compiled`` or why the Python fallback wrote),
+        ``csv_fraction_of_stepping`` (CPU time of writing dmeda's result as CSV after the run,
+        atomically, over its stepping loop's), ``csv_columns`` and ``csv_values_per_second``;
+        the CSV written while stepping (:func:`stream_cost`, medians over ``csv_stream_pairs``
+        interleaved pairs, three per round): ``csv_stream_added_wall_fraction`` (the target
+        ≤ 0.2; its range beside), ``csv_stream_added_cpu_fraction``,
+        ``csv_stream_writer_cpu_fraction`` and ``csv_stream_close_wait_fraction``;
+        ``load_average_before``/``load_average_after`` and ``cpu_count`` (the machine's load:
+        the wall time gained needs a free second core); ``csv_formatter`` (``compiled`` or
+        why the Python fallback wrote),
         ``fmpy_vs_dmeda_max_difference`` (connected values), and ``skipped`` (reasons).
     """
     skipped: dict[str, str] = {}
@@ -445,13 +516,17 @@ def peer_benchmark(
         engines["libcosim"] = run_libcosim
     out: dict[str, Any] = {"duration": duration, "step": step, "systems": {}, "skipped": skipped}
     out["csv_formatter"] = formatter
+    out["load_average_before"] = _load()
+    streamed = Path(folder) / "peer_streamed.csv"
     for spec in specs:
         best: dict[str, dict[str, Any]] = {}
+        pairs: list[dict[str, float]] = []
         for _ in range(max(1, int(repeats))):
             for name, run in engines.items():
                 r = run(spec, duration, step)
                 if name not in best or r["cpu_seconds"] < best[name]["cpu_seconds"]:
                     best[name] = r
+            pairs += stream_cost(spec, duration, step, streamed)
         row: dict[str, Any] = {
             name: {
                 "us_per_step": 1e6 * r["cpu_seconds"] / r["steps"],
@@ -463,9 +538,26 @@ def peer_benchmark(
         row["csv_columns"] = dm["csv_columns"]
         row["csv_fraction_of_stepping"] = dm["csv_cpu_seconds"] / dm["cpu_seconds"]
         row["csv_values_per_second"] = dm["csv_columns"] * dm["csv_rows"] / dm["csv_cpu_seconds"]
+        row["csv_stream_pairs"] = len(pairs)
+        for key in pairs[0]:
+            row[f"csv_stream_{key}"] = float(np.median([p[key] for p in pairs]))
+        row["csv_stream_added_wall_fraction_range"] = [
+            min(p["added_wall_fraction"] for p in pairs),
+            max(p["added_wall_fraction"] for p in pairs),
+        ]
         d, f = dm["values"], best["fmpy_loop"]["values"]
         row["fmpy_vs_dmeda_max_difference"] = max(float(np.max(np.abs(d[k] - f[k]))) for k in d)
         if "libcosim" in row:
             row["ratio_to_libcosim"] = row["dmeda"]["us_per_step"] / row["libcosim"]["us_per_step"]
         out["systems"][spec.name] = row
+    out["load_average_after"] = _load()
+    out["cpu_count"] = os.cpu_count()
     return out
+
+
+def _load() -> list[float] | None:
+    """The 1, 5 and 15 minute load averages (``uptime``'s), None where the system has none."""
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return None
