@@ -47,6 +47,7 @@ __all__ = [
     "cached_powers",
     "MAX_CELL",
     "CHUNK_BYTES",
+    "WRITER_BLOCK_BYTES",
 ]
 
 #: Bytes the formatter may use per value, comma included ("-1.2345678901234567e-308," is 25).
@@ -279,6 +280,13 @@ class _Blocks:
         return self._layout[1:]
 
 
+#: Buffer size of the writer thread's blocks of rows [bytes] (:class:`CSVStream`).
+WRITER_BLOCK_BYTES = 1 << 17
+
+#: Fewest rows left at :meth:`CSVStream.close` that are split between the writer and the closing thread.
+_MIN_SPLIT = 64
+
+
 class _Aborted(Exception):
     """Thrown into the temporary file's context: the stream was abandoned (the file goes)."""
 
@@ -288,11 +296,12 @@ class CSVStream:
 
     The columns are arrays of the table's full length, filled row by row in order (the record
     arrays of a run).  :meth:`rows_ready` says how many leading rows are final; the writer
-    thread formats them, a block of at most :data:`CHUNK_BYTES` at a time (the compiled
+    thread formats them, a block of at most :data:`WRITER_BLOCK_BYTES` at a time (the compiled
     formatter releases the GIL, so on a second core this overlaps the producer's work), and
-    appends them to a temporary file beside *path*.  :meth:`close` formats the rows the
-    writer has not taken on the calling thread (while the writer finishes its block), appends
-    them and renames the file into place; :meth:`abort` stops the writer and removes the
+    appends them to a temporary file beside *path*.  :meth:`close` shares what is left with
+    the writer (the writer the first half, the calling thread the second, and whatever the
+    writer has not begun of its half when that is done), appends it and renames the file
+    into place; :meth:`abort` stops the writer and removes the
     temporary.  The text is byte for byte that of :func:`csv_bytes` of the first *rows* rows.
     A NaN or infinity is refused when its block is formatted, before any of its text is
     written: the stream stops and :meth:`close` (or the next :meth:`rows_ready`) raises
@@ -341,11 +350,14 @@ class CSVStream:
             raise ValueError(f"CSV columns differ in length: {sorted({a.size for a in self._columns})}")
         # float64/int64 columns are formatted in place; others are converted block by block
         self._direct = all(a.dtype in (np.float64, np.int64) for a in self._columns)
-        self._writer_blocks = _Blocks(self.names, chunk_bytes, self._n)
+        # the writer's blocks are small (about 0.1 ms of formatting), so close() waits little for one
+        writer_bytes = min(CHUNK_BYTES if chunk_bytes is None else int(chunk_bytes), WRITER_BLOCK_BYTES)
+        self._writer_blocks = _Blocks(self.names, writer_bytes, self._n)
         self._tail_blocks = _Blocks(self.names, chunk_bytes, self._n)
         self._cond = threading.Condition()
-        # rows [0, _taken) are the writer's (written, or its current block while _busy)
-        self._ready, self._taken, self._busy = 0, 0, False
+        # rows [0, _taken) are the writer's (written, or its current block while _busy); it
+        # takes none at or beyond _limit (close() formats those)
+        self._ready, self._taken, self._busy, self._limit = 0, 0, False, self._n
         self._stop: str | None = None  # "close" (the closing thread takes the rest) or "abort"
         self._closed = False
         self._error: BaseException | None = None
@@ -411,15 +423,23 @@ class CSVStream:
         if not self._ready <= rows <= self._n:
             self.abort()
             raise ValueError(f"a table of {rows} rows: {self._ready} are written, {self._n} at most")
-        began = time.perf_counter()
-        with self._cond:
-            self._stop = "close"
+        began, rows = time.perf_counter(), int(rows)
+        with self._cond:  # the writer takes the first half of what is left, this thread the rest
             start = self._taken
+            mid = start + (rows - start) // 2 if rows - start >= _MIN_SPLIT else start
+            self._ready, self._limit = max(self._ready, mid), mid
             self._cond.notify_all()
-        try:  # the rest, formatted here while the writer finishes its block
-            tail = [bytes(p) for p in self._pieces(self._tail_blocks, start, int(rows))]
-        except BaseException:
+        try:
+            tail = [bytes(p) for p in self._pieces(self._tail_blocks, mid, rows)]
+            with self._cond:  # what the writer has not taken of its half: formatted here too
+                self._stop = "close"
+                front_start = self._taken
+                self._cond.notify_all()
+            front = [bytes(p) for p in self._pieces(self._tail_blocks, front_start, mid)]
+        except BaseException as exc:
             self.abort()
+            if isinstance(exc, DivergenceError) and isinstance(self._error, DivergenceError):
+                raise self._error from None  # the writer's refusal is of an earlier row
             raise
         self._wait_idle()
         if self._error is not None:
@@ -427,7 +447,7 @@ class CSVStream:
             raise self._error
         self._closed = True
         try:
-            for piece in tail:
+            for piece in front + tail:
                 self._fh.write(piece)
                 self.stats["bytes"] += len(piece)
             self._fh.close()
@@ -436,7 +456,7 @@ class CSVStream:
             self._target.__exit__(type(exc), exc, exc.__traceback__)
             raise
         self._target.__exit__(None, None, None)
-        self.stats.update(rows=int(rows), tail_rows=int(rows) - start)
+        self.stats.update(rows=rows, tail_rows=rows - mid + max(0, mid - front_start))
         self.stats["close_wait_seconds"] = time.perf_counter() - began
 
     def abort(self) -> None:
@@ -462,12 +482,12 @@ class CSVStream:
     def _work(self) -> None:
         while True:
             with self._cond:
-                while self._stop is None and self._ready <= self._taken:
+                while self._stop is None and min(self._ready, self._limit) <= self._taken:
                     self._cond.wait()
                 if self._stop is not None:
                     return
                 r0 = self._taken
-                r1 = min(self._ready, r0 + self._writer_blocks.per_block)
+                r1 = min(self._ready, self._limit, r0 + self._writer_blocks.per_block)
                 self._taken, self._busy = r1, True
             cpu = time.thread_time()
             try:

@@ -205,7 +205,9 @@ def stream_cost(
     """What writing the CSV while stepping adds, from *pairs* runs with and without it, interleaved.
 
     Each pair runs the system without a result file and with ``--csv`` streamed (the order
-    alternating between pairs) and compares the whole runs.
+    alternating between pairs) and compares the whole runs.  The CSV is removed before each
+    pair: replacing an existing file by a rename makes ext4 write the new one out first
+    (``auto_da_alloc``), milliseconds that any writer of that file pays.
 
     Parameters
     ----------
@@ -229,6 +231,9 @@ def stream_cost(
     out = []
     for i in range(max(1, int(pairs))):
         kinds = (None, csv) if i % 2 == 0 else (csv, None)
+        # a new file each time: renaming over an existing one makes ext4 flush it first
+        # (auto_da_alloc, milliseconds), a cost of the file system, not of the recording
+        csv.unlink(missing_ok=True)
         runs = {k: run_dmeda(spec, duration, step, stream=k) for k in kinds}
         plain, streamed = runs[None], runs[csv]
         facts = streamed["stream"]
