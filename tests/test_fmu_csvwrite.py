@@ -130,3 +130,24 @@ def test_float64_and_int64_columns_are_formatted_in_place_others_block_by_block(
     assert not converted._direct
     assert (tmp_path / "a.csv").read_bytes() == expected
     assert (tmp_path / "b.csv").read_bytes() == csvwrite.csv_bytes(full)
+
+
+def test_close_formats_what_a_slow_writer_has_not_begun(tmp_path):
+    """A writer stuck in its block (no free core): close takes the rest, the bytes are the same."""
+    full = _table(2000, seed=8)
+    stream = csvwrite.CSVStream(tmp_path / "r.csv", full)
+    rows, started = stream._writer_blocks.rows, []
+
+    def slow_rows(*args, **kwargs):
+        started.append(args[2])
+        time.sleep(0.2)
+        yield from rows(*args, **kwargs)
+
+    stream._writer_blocks.rows = slow_rows
+    stream.rows_ready(100)
+    deadline = time.monotonic() + 30
+    while not started and time.monotonic() < deadline:  # the writer is in its block of rows 0..99
+        time.sleep(1e-3)
+    stream.close(2000)
+    assert started == [0] and stream.stats["batches"] == 1 and stream.stats["tail_rows"] == 1900
+    assert (tmp_path / "r.csv").read_bytes() == csvwrite.csv_bytes(full)
