@@ -58,12 +58,16 @@ def test_peer_benchmark_states_why_libcosim_is_missing(monkeypatch, tmp_path):
         "csv_stream_added_cpu_fraction",
         "csv_stream_writer_cpu_fraction",
         "csv_stream_close_wait_fraction",
+        "csv_stream_control_speedup",
+        "csv_stream_pairs_with_a_free_core",
+        "csv_stream_added_wall_fraction_free_core",
     }
     lo, hi = row["csv_stream_added_wall_fraction_range"]
     assert row["csv_stream_pairs"] == 3 and lo <= row["csv_stream_added_wall_fraction"] <= hi
     assert row["csv_stream_writer_cpu_fraction"] >= 0 and row["csv_stream_close_wait_fraction"] > 0
     assert (tmp_path / "peer_streamed.csv").read_text().count("\n") == 1 + 21  # header, 20 steps
     assert len(out["load_average_before"]) == 3 and out["cpu_count"] >= 1
+    assert row["csv_stream_control_speedup"] > 0 and 0 <= row["csv_stream_pairs_with_a_free_core"] <= 3
     assert row["csv_columns"] == 1 + 2 + 2 + 2 and row["csv_fraction_of_stepping"] > 0  # time + Real outputs
     assert row["csv_values_per_second"] > 0 and out["csv_formatter"] == "compiled"
     assert row["fmpy_vs_dmeda_max_difference"] == 0.0 and row["dmeda"]["us_per_step"] > 0

@@ -46,6 +46,7 @@ import numpy as np
 from .blocks import FMUBlock
 from .csvwrite import formatter_status
 from .system import System, SystemOptions
+from .threadbench import _control
 
 __all__ = [
     "PeerSystem",
@@ -225,11 +226,14 @@ def stream_cost(
         Per pair: ``added_wall_fraction`` (wall time the CSV adds to the run over the stepping
         loop's wall time without it), ``added_cpu_fraction`` (CPU time of all threads it adds
         over the loop's CPU time), ``writer_cpu_fraction`` (the writer thread's CPU time over
-        the loop's) and ``close_wait_fraction`` (the wait for the writer after the last step
-        over the loop's wall time).
+        the loop's), ``close_wait_fraction`` (the time from the last step to the renamed file
+        over the loop's wall time) and ``control_speedup`` (two threads hashing against one,
+        just before: about 2 when a second core was free, about 1 when it was not).
     """
     out = []
+    data = bytes(4 * 2**20)
     for i in range(max(1, int(pairs))):
+        one, two = _control(data)
         kinds = (None, csv) if i % 2 == 0 else (csv, None)
         # a new file each time: renaming over an existing one makes ext4 flush it first
         # (auto_da_alloc, milliseconds), a cost of the file system, not of the recording
@@ -245,6 +249,7 @@ def stream_cost(
                 / plain["cpu_seconds"],
                 "writer_cpu_fraction": facts["writer_cpu_seconds"] / plain["cpu_seconds"],
                 "close_wait_fraction": facts["close_wait_seconds"] / plain["wall_seconds"],
+                "control_speedup": one / two,
             }
         )
     return out
@@ -495,7 +500,10 @@ def peer_benchmark(
         the CSV written while stepping (:func:`stream_cost`, medians over ``csv_stream_pairs``
         interleaved pairs, three per round): ``csv_stream_added_wall_fraction`` (the target
         ≤ 0.2; its range beside), ``csv_stream_added_cpu_fraction``,
-        ``csv_stream_writer_cpu_fraction`` and ``csv_stream_close_wait_fraction``;
+        ``csv_stream_writer_cpu_fraction``, ``csv_stream_close_wait_fraction`` and
+        ``csv_stream_control_speedup``; ``csv_stream_added_wall_fraction_free_core``, the
+        median over the ``csv_stream_pairs_with_a_free_core`` pairs whose control speed-up
+        was at least 1.8 (None without one);
         ``load_average_before``/``load_average_after`` and ``cpu_count`` (the machine's load:
         the wall time gained needs a free second core); ``csv_formatter`` (``compiled`` or
         why the Python fallback wrote),
@@ -550,6 +558,9 @@ def peer_benchmark(
             min(p["added_wall_fraction"] for p in pairs),
             max(p["added_wall_fraction"] for p in pairs),
         ]
+        free = [p["added_wall_fraction"] for p in pairs if p["control_speedup"] >= _FREE_CORE]
+        row["csv_stream_pairs_with_a_free_core"] = len(free)
+        row["csv_stream_added_wall_fraction_free_core"] = float(np.median(free)) if free else None
         d, f = dm["values"], best["fmpy_loop"]["values"]
         row["fmpy_vs_dmeda_max_difference"] = max(float(np.max(np.abs(d[k] - f[k]))) for k in d)
         if "libcosim" in row:
@@ -558,6 +569,10 @@ def peer_benchmark(
     out["load_average_after"] = _load()
     out["cpu_count"] = os.cpu_count()
     return out
+
+
+#: Control speed-up of two threads over one from which a second core counts as free.
+_FREE_CORE = 1.8
 
 
 def _load() -> list[float] | None:
