@@ -131,6 +131,7 @@ def formatter_status() -> str:
     Returns
     -------
     str
+        ``"compiled"`` when the C formatter is loaded, else the reason the fallback writes.
     """
     lib = _library()
     return lib if isinstance(lib, str) else "compiled"

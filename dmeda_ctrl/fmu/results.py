@@ -154,6 +154,7 @@ def result_format(path: str | os.PathLike[str], option: str = "--csv") -> str:
     Returns
     -------
     str
+        The format's name, a value of :data:`RESULT_FORMATS`.
 
     Raises
     ------
