@@ -463,7 +463,8 @@ class System:
             beside the stepping) into a temporary file, renamed into place when the run ends
             complete or terminated by an FMU; the same text as :meth:`SystemResult.to_csv`.
             A divergence, an exception or a discarded step leaves no file.  Facts in
-            ``meta["csv"]``.
+            ``meta["csv"]``; the writer thread's CPU time counts in ``meta["loop_cpu_seconds"]``
+            (the process's).
 
         Returns
         -------
