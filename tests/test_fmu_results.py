@@ -326,3 +326,16 @@ def test_a_diverging_run_leaves_no_csv_and_other_suffixes_are_refused(tmp_path):
         with pytest.raises(FMUInputError, match=r"the file written while stepping is a \.csv"):
             s.run(0.1, 1e-3, csv=tmp_path / "r.npz")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_columns_that_are_not_views_of_the_records_are_written_after_the_run(tmp_path, monkeypatch):
+    """A column copied (so it would not see the rows filled later) is not streamed: same file."""
+    from dmeda_ctrl.fmu import runner
+    from dmeda_ctrl.fmu.csvwrite import csv_bytes
+
+    flat = runner.flat_columns
+    monkeypatch.setattr(runner, "flat_columns", lambda items: {k: v.copy() for k, v in flat(items).items()})
+    res = _chain_run(tmp_path / "after.csv", 0.3)
+    assert res.meta["csv"] == {"path": str(tmp_path / "after.csv"), "written": True, "streamed": False}
+    assert (tmp_path / "after.csv").read_bytes() == csv_bytes(res.columns())
+    assert res.time.size == 301 and np.ptp(res.outputs["vdp.x0"]) > 0.05  # x0: 2 -> 1.933
