@@ -511,7 +511,7 @@ class CSVStream:
             return iter(())
         if self._direct:
             return blocks.rows(self._columns, True, r0, r1)
-        arrays, numeric = _prepared(dict(enumerate(c[r0:r1] for c in self._columns)))
+        arrays, numeric = _prepared(dict(zip(self.names, (c[r0:r1] for c in self._columns))))
         return blocks.rows(arrays, numeric, 0, r1 - r0, row0=r0)
 
 
