@@ -21,15 +21,22 @@ Engines:
 
 Times are CPU seconds of the stepping loop (``time.process_time``, all threads), best of
 *repeats* interleaved rounds; wall-clock µs/step beside.
+
+The result CSV: its CPU time when written after the run, and what writing it while stepping
+(a writer thread, :meth:`System.run` with ``csv=``) adds to the run's wall and CPU time,
+medians of pairs with and without it interleaved with the rounds (:func:`stream_cost`),
+beside the machine's load average.
 """
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
+import hashlib
 import math
 import os
 import sys
+import threading
 import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
@@ -47,6 +54,8 @@ __all__ = [
     "robot_system",
     "chain_system",
     "run_dmeda",
+    "stream_cost",
+    "thread_control",
     "run_fmpy",
     "run_libcosim",
     "peer_benchmark",
@@ -140,7 +149,9 @@ def _timed(fn: Any, steps: int) -> dict[str, Any]:
     return {"cpu_seconds": cpu, "wall_seconds": wall, "steps": steps, "values": out}
 
 
-def run_dmeda(spec: PeerSystem, duration: float, step: float, csv: Path | None = None) -> dict[str, Any]:
+def run_dmeda(
+    spec: PeerSystem, duration: float, step: float, csv: Path | None = None, stream: Path | None = None
+) -> dict[str, Any]:
     """The system in a :class:`~dmeda_ctrl.fmu.system.System` (CPU time of its stepping loop).
 
     Parameters
@@ -149,25 +160,36 @@ def run_dmeda(spec: PeerSystem, duration: float, step: float, csv: Path | None =
     duration, step : float
         Simulated time and communication step [s].
     csv : path, optional
-        Also write the recorded result there (:meth:`SystemResult.to_csv`) and time it (the
-        least CPU time of three writes).
+        Also write the recorded result there after the run (:meth:`SystemResult.to_csv`) and
+        time it (the least CPU time of three writes).
+    stream : path, optional
+        Write the CSV while stepping (``System.run(csv=stream)``, the writer thread).
 
     Returns
     -------
     dict
-        ``cpu_seconds``, ``wall_seconds``, ``steps``, ``values`` (connected sources' histories);
-        with *csv* ``csv_cpu_seconds`` and ``csv_columns``.
+        ``cpu_seconds``, ``wall_seconds`` (the stepping loop; CPU of all threads),
+        ``run_cpu_seconds``, ``run_wall_seconds`` (the whole :meth:`System.run`, the CSV's
+        rename included), ``steps``, ``values`` (connected sources' histories); with *csv*
+        ``csv_cpu_seconds``, ``csv_columns`` and ``csv_rows``; with *stream* ``stream``
+        (the writer's facts, ``meta["csv"]``).
     """
     blocks = [FMUBlock(n, p, interface="CS") for n, p in spec.fmus.items()]
     with System(blocks, spec.connections, start=dict(spec.start), options=SystemOptions()) as s:
-        res = s.run(duration, step)
+        began, cpu = time.perf_counter(), time.process_time()
+        res = s.run(duration, step, csv=stream)
+        run_cpu, run_wall = time.process_time() - cpu, time.perf_counter() - began
     sources = sorted({src for src, _ in spec.connections})
     out = {
         "cpu_seconds": res.meta["loop_cpu_seconds"],
         "wall_seconds": res.meta["loop_seconds"],
+        "run_cpu_seconds": run_cpu,
+        "run_wall_seconds": run_wall,
         "steps": res.meta["steps"],
         "values": {n: res.outputs[n] for n in sources},
     }
+    if stream is not None:
+        out["stream"] = res.meta["csv"]
     if csv is not None:  # the least CPU time of three writes (one costs about a millisecond)
         best = float("inf")
         for _ in range(3):
@@ -177,6 +199,61 @@ def run_dmeda(spec: PeerSystem, duration: float, step: float, csv: Path | None =
         out["csv_cpu_seconds"] = best
         out["csv_columns"] = len(res.columns())
         out["csv_rows"] = int(res.time.size)
+    return out
+
+
+def stream_cost(
+    spec: PeerSystem, duration: float, step: float, csv: Path, pairs: int = 3
+) -> list[dict[str, float]]:
+    """What writing the CSV while stepping adds, from *pairs* runs with and without it, interleaved.
+
+    Each pair runs the system without a result file and with ``--csv`` streamed (the order
+    alternating between pairs) and compares the whole runs.  The CSV is removed before each
+    pair: replacing an existing file by a rename makes ext4 write the new one out first
+    (``auto_da_alloc``), milliseconds that any writer of that file pays.
+
+    Parameters
+    ----------
+    spec : PeerSystem
+    duration, step : float
+        Simulated time and communication step [s].
+    csv : path
+        The streamed CSV (overwritten by every run).
+    pairs : int
+        Runs of each kind.
+
+    Returns
+    -------
+    list of dict
+        Per pair: ``added_wall_fraction`` (wall time the CSV adds to the run over the stepping
+        loop's wall time without it), ``added_cpu_fraction`` (CPU time of all threads it adds
+        over the loop's CPU time), ``writer_cpu_fraction`` (the writer thread's CPU time over
+        the loop's), ``close_wait_fraction`` (the time from the last step to the renamed file
+        over the loop's wall time) and ``control_speedup`` (two threads hashing against one,
+        just before: about 2 when a second core was free, about 1 when it was not).
+    """
+    out = []
+    data = bytes(4 * 2**20)
+    for i in range(max(1, int(pairs))):
+        one, two = thread_control(data)
+        kinds = (None, csv) if i % 2 == 0 else (csv, None)
+        # a new file each time: renaming over an existing one makes ext4 flush it first
+        # (auto_da_alloc, milliseconds), a cost of the file system, not of the recording
+        csv.unlink(missing_ok=True)
+        runs = {k: run_dmeda(spec, duration, step, stream=k) for k in kinds}
+        plain, streamed = runs[None], runs[csv]
+        facts = streamed["stream"]
+        out.append(
+            {
+                "added_wall_fraction": (streamed["run_wall_seconds"] - plain["run_wall_seconds"])
+                / plain["wall_seconds"],
+                "added_cpu_fraction": (streamed["run_cpu_seconds"] - plain["run_cpu_seconds"])
+                / plain["cpu_seconds"],
+                "writer_cpu_fraction": facts["writer_cpu_seconds"] / plain["cpu_seconds"],
+                "close_wait_fraction": facts["close_wait_seconds"] / plain["wall_seconds"],
+                "control_speedup": one / two,
+            }
+        )
     return out
 
 
@@ -420,9 +497,18 @@ def peer_benchmark(
     -------
     dict
         Per system: ``us_per_step`` and ``wall_us_per_step`` per engine, ``ratio_to_libcosim``,
-        ``csv_fraction_of_stepping`` (CPU time of writing dmeda's result as CSV, atomically,
-        over its stepping loop's, target ≤ 0.2), ``csv_columns`` and ``csv_values_per_second``;
-        ``csv_formatter`` (``compiled`` or why the Python fallback wrote),
+        ``csv_fraction_of_stepping`` (CPU time of writing dmeda's result as CSV after the run,
+        atomically, over its stepping loop's), ``csv_columns`` and ``csv_values_per_second``;
+        the CSV written while stepping (:func:`stream_cost`, medians over ``csv_stream_pairs``
+        interleaved pairs, three per round): ``csv_stream_added_wall_fraction`` (the target
+        ≤ 0.2; its range beside), ``csv_stream_added_cpu_fraction``,
+        ``csv_stream_writer_cpu_fraction``, ``csv_stream_close_wait_fraction`` and
+        ``csv_stream_control_speedup``; ``csv_stream_added_wall_fraction_free_core``, the
+        median over the ``csv_stream_pairs_with_a_free_core`` pairs whose control speed-up
+        was at least 1.8 (None without one);
+        ``load_average_before``/``load_average_after`` and ``cpu_count`` (the machine's load:
+        the wall time gained needs a free second core); ``csv_formatter`` (``compiled`` or
+        why the Python fallback wrote),
         ``fmpy_vs_dmeda_max_difference`` (connected values), and ``skipped`` (reasons).
     """
     skipped: dict[str, str] = {}
@@ -445,13 +531,17 @@ def peer_benchmark(
         engines["libcosim"] = run_libcosim
     out: dict[str, Any] = {"duration": duration, "step": step, "systems": {}, "skipped": skipped}
     out["csv_formatter"] = formatter
+    out["load_average_before"] = _load()
+    streamed = Path(folder) / "peer_streamed.csv"
     for spec in specs:
         best: dict[str, dict[str, Any]] = {}
+        pairs: list[dict[str, float]] = []
         for _ in range(max(1, int(repeats))):
             for name, run in engines.items():
                 r = run(spec, duration, step)
                 if name not in best or r["cpu_seconds"] < best[name]["cpu_seconds"]:
                     best[name] = r
+            pairs += stream_cost(spec, duration, step, streamed)
         row: dict[str, Any] = {
             name: {
                 "us_per_step": 1e6 * r["cpu_seconds"] / r["steps"],
@@ -463,9 +553,66 @@ def peer_benchmark(
         row["csv_columns"] = dm["csv_columns"]
         row["csv_fraction_of_stepping"] = dm["csv_cpu_seconds"] / dm["cpu_seconds"]
         row["csv_values_per_second"] = dm["csv_columns"] * dm["csv_rows"] / dm["csv_cpu_seconds"]
+        row["csv_stream_pairs"] = len(pairs)
+        for key in pairs[0]:
+            row[f"csv_stream_{key}"] = float(np.median([p[key] for p in pairs]))
+        row["csv_stream_added_wall_fraction_range"] = [
+            min(p["added_wall_fraction"] for p in pairs),
+            max(p["added_wall_fraction"] for p in pairs),
+        ]
+        free = [p["added_wall_fraction"] for p in pairs if p["control_speedup"] >= _FREE_CORE]
+        row["csv_stream_pairs_with_a_free_core"] = len(free)
+        row["csv_stream_added_wall_fraction_free_core"] = float(np.median(free)) if free else None
         d, f = dm["values"], best["fmpy_loop"]["values"]
         row["fmpy_vs_dmeda_max_difference"] = max(float(np.max(np.abs(d[k] - f[k]))) for k in d)
         if "libcosim" in row:
             row["ratio_to_libcosim"] = row["dmeda"]["us_per_step"] / row["libcosim"]["us_per_step"]
         out["systems"][spec.name] = row
+    out["load_average_after"] = _load()
+    out["cpu_count"] = os.cpu_count()
     return out
+
+
+def thread_control(data: bytes) -> tuple[float, float]:
+    """Wall time of hashing *data* twice on one thread, and once on each of two threads.
+
+    ``hashlib`` releases the GIL, so the ratio is the machine's share of a second core at
+    that moment (about 2 when one is free, about 1 when other work holds it).  The same
+    control as :mod:`.threadbench`'s (a module of the same layer, which this one may not import).
+
+    Parameters
+    ----------
+    data : bytes
+        What is hashed.
+
+    Returns
+    -------
+    tuple of float
+        Wall seconds on one thread, on two threads.
+    """
+
+    def work() -> None:
+        hashlib.sha256(data).digest()
+
+    began = time.perf_counter()
+    work()
+    work()
+    one = time.perf_counter() - began
+    began = time.perf_counter()
+    other = threading.Thread(target=work)
+    other.start()
+    work()
+    other.join()
+    return one, time.perf_counter() - began
+
+
+#: Control speed-up of two threads over one from which a second core counts as free.
+_FREE_CORE = 1.8
+
+
+def _load() -> list[float] | None:
+    """The 1, 5 and 15 minute load averages (``uptime``'s), None where the system has none."""
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return None
