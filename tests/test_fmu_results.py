@@ -26,6 +26,29 @@ def test_check_finite_names_the_first_non_finite_row_and_its_array():
         check_finite(times, {"a:y": good, "b:x": bad}, 5)
     assert err.value.t == pytest.approx(0.3, abs=1e-15)
     check_finite(times, {"flags": np.zeros((6, 1), dtype=np.int32)}, 5)  # not float: not checked
+    early = np.ones((6, 1))
+    early[4, 0] = np.nan  # a later array with an earlier bad row: the earliest row is named
+    good[1, 0] = np.nan
+    with pytest.raises(DivergenceError, match=r"at t = 0\.1 s: non-finite value of a:y"):
+        check_finite(times, {"b:x": bad, "a:y": good}, 5)
+    with pytest.raises(DivergenceError, match=r"at t = 0\.3 s: non-finite value of b:x"):
+        check_finite(times, {"a:y": good, "b:x": bad}, 5, start=2)  # rows from 2 on
+
+
+def test_a_running_check_scans_each_row_once():
+    """FiniteCheck checks the rows written since its last call (a run's checks cost O(N), not O(N²))."""
+    from dmeda_ctrl.fmu.results import FiniteCheck
+
+    times = np.linspace(0.0, 0.9, 10)
+    rec = np.ones((10, 2))
+    check = FiniteCheck(times, {"p:x": rec})
+    check(3)
+    rec[2, 0] = np.nan  # in a row checked already: not scanned again
+    check(3)
+    check(6)
+    rec[8, 1] = np.inf
+    with pytest.raises(DivergenceError, match=r"at t = 0\.8 s"):
+        check(9)
 
 
 def test_wall_check_raises_only_beyond_its_limit():

@@ -28,6 +28,7 @@ from .values import flat_columns
 __all__ = [
     "SystemResult",
     "check_finite",
+    "FiniteCheck",
     "wall_check",
     "csv_text",
     "write_columns",
@@ -292,8 +293,8 @@ def _jsonable(v: Any) -> Any:
     return v
 
 
-def check_finite(times: np.ndarray, arrays: Mapping[str, np.ndarray], upto: int) -> None:
-    """Raise :class:`DivergenceError` at the first non-finite value in rows ``[0, upto]``.
+def check_finite(times: np.ndarray, arrays: Mapping[str, np.ndarray], upto: int, start: int = 0) -> None:
+    """Raise :class:`DivergenceError` at the earliest non-finite value in rows ``[start, upto]``.
 
     The one numerical-validity check of the co-simulation master (the simulation
     monitor can take its place).
@@ -306,15 +307,52 @@ def check_finite(times: np.ndarray, arrays: Mapping[str, np.ndarray], upto: int)
         Name -> float record array ``(N, m)``.
     upto : int
         Last row to check.
+    start : int
+        First row to check (rows before it were checked already).
     """
+    first: tuple[int, str] | None = None  # the earliest bad row over every array
     for name, arr in arrays.items():
-        block = arr[: upto + 1]
+        block = arr[start : upto + 1]
         if block.dtype.kind == "f" and not np.all(np.isfinite(block)):
-            row = int(np.argmax(~np.all(np.isfinite(block.reshape(block.shape[0], -1)), axis=1)))
-            t = float(times[row])
-            raise DivergenceError(
-                f"diverged at t = {t:.6g} s: non-finite value of {name}", t=t, reason=f"non-finite {name}"
-            )
+            row = start + int(np.argmax(~np.all(np.isfinite(block.reshape(block.shape[0], -1)), axis=1)))
+            if first is None or row < first[0]:
+                first = (row, name)
+    if first is not None:
+        row, name = first
+        t = float(times[row])
+        raise DivergenceError(
+            f"diverged at t = {t:.6g} s: non-finite value of {name}", t=t, reason=f"non-finite {name}"
+        )
+
+
+class FiniteCheck:
+    """:func:`check_finite` of a running record, each row checked once.
+
+    A run checks its record every few hundred steps; scanning it from row 0 each time would
+    cost O(N²) over a run, so each call checks only the rows written since the last one.
+
+    Parameters
+    ----------
+    times : ndarray
+        Communication points.
+    arrays : mapping
+        Name -> float record array ``(N, m)``.
+    """
+
+    def __init__(self, times: np.ndarray, arrays: Mapping[str, np.ndarray]) -> None:
+        self.times, self.arrays, self.done = times, arrays, 0
+
+    def __call__(self, upto: int) -> None:
+        """Check rows ``[done, upto]`` (nothing when they were checked already).
+
+        Parameters
+        ----------
+        upto : int
+            Last row to check.
+        """
+        if upto >= self.done:
+            check_finite(self.times, self.arrays, upto, self.done)
+            self.done = upto + 1
 
 
 def wall_check(started: float, timeout: float | None, t: float) -> None:

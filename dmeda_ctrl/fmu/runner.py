@@ -26,7 +26,7 @@ from .events import MEIntegrator
 from .native import NativeBlock, SignalBlock
 from .parallel import ParallelStepper, sources_of
 from .plan import RunPlan, SystemParts, pull_send
-from .results import SystemResult, check_finite, wall_check, write_columns
+from .results import FiniteCheck, SystemResult, wall_check, write_columns
 from .stage import StagePart
 from .values import flat_columns
 
@@ -161,7 +161,7 @@ def _loop_zoh(
     t0, h, n = plan.t0, plan.h, plan.n
     short_k, hk = plan.short_k, h
     timeout = plan.system.options.timeout
-    floats = {key: arr for key, _, arr in recs if arr.dtype.kind == "f"}
+    check = FiniteCheck(plan.grid, {key: arr for key, _, arr in recs if arr.dtype.kind == "f"})
     stepper = _stepper(plan, seq, pre, advance, gs)
     loop, why = compiled_loop(plan, recs, seq, [gs or b.name not in ft for b in seq], gs)
     plan.loop_kind = "compiled" if loop is not None else f"python ({why})"
@@ -189,7 +189,7 @@ def _loop_zoh(
                 for i, a in enumerate(advance):  # noqa: B007 - i read on FMUStop
                     a(k, t, hk)
             if not (k + 1) % _CHECK_EVERY:
-                check_finite(plan.grid, floats, k)
+                check(k)
                 wall_check(wall, timeout, t + h)
                 on_rows(k + 1)  # rows 0..k are checked and final
         t = t0 + n * h if short_k < 0 else float(plan.grid[n])
@@ -201,12 +201,12 @@ def _loop_zoh(
         if last == k and k < n:
             rest = stepper.finish if stepper is not None else _rest(pre, advance, i)
             last = _finish_step(plan, exchange, rec_pairs, rest, k, stop)
-        check_finite(plan.grid, floats, last)
+        check(last)
         return last, _stop(stop), time.perf_counter() - started
     finally:
         if stepper is not None:
             stepper.close()
-    check_finite(plan.grid, floats, n)
+    check(n)
     return n, None, time.perf_counter() - started
 
 
@@ -249,23 +249,23 @@ def _loop_compiled(
 ) -> tuple[int, dict[str, Any] | None, float]:
     """The Jacobi loop in C, in chunks of :data:`_CHECK_EVERY` steps (checks, then *on_rows*, between them)."""
     exchange, rec_pairs, pre, advance = python
-    floats = {key: arr for key, _, arr in recs if arr.dtype.kind == "f"}
+    check = FiniteCheck(plan.grid, {key: arr for key, _, arr in recs if arr.dtype.kind == "f"})
     timeout = plan.system.options.timeout
     n, started = plan.n, time.perf_counter()
     try:
         for k0 in range(0, n, _CHECK_EVERY):
             k1 = min(k0 + _CHECK_EVERY, n)
             loop.run(k0, k1)
-            check_finite(plan.grid, floats, k1 if k1 == n else k1 - 1)
+            check(k1 if k1 == n else k1 - 1)
             wall_check(wall, timeout, plan.t0 + k1 * plan.h)
             on_rows(k1)  # rows 0..k1-1 are checked and final (row n: at the end)
         if n == 0:
             loop.run(0, 0)
-            check_finite(plan.grid, floats, 0)
+            check(0)
     except FMUStop as stop:
         k = int(loop.fail_k.value)
         last = _finish_step(plan, exchange, rec_pairs, _rest(pre, advance, loop.fail_block), k, stop)
-        check_finite(plan.grid, floats, last)
+        check(last)
         return last, _stop(stop), time.perf_counter() - started
     return n, None, time.perf_counter() - started
 
@@ -360,7 +360,7 @@ def _loop_stage(
     part.integrator = integ
     integ.set_wall_limit(wall, o.timeout)
     rec_pairs = [(view, arr) for _, view, arr in recs]
-    floats = {key: arr for key, _, arr in recs if arr.dtype.kind == "f"}
+    check = FiniteCheck(plan.grid, {key: arr for key, _, arr in recs if arr.dtype.kind == "f"})
     started = time.perf_counter()
     last = -1
     try:
@@ -374,12 +374,12 @@ def _loop_stage(
                 break
             integ.advance(t + plan.h if k != plan.short_k else float(plan.grid[k + 1]))
             if not (k + 1) % _CHECK_EVERY:
-                check_finite(plan.grid, floats, k)
+                check(k)
                 wall_check(wall, o.timeout, t + plan.h)
                 on_rows(k + 1)
     except FMUStop as stop:
         return last, _stop(stop), time.perf_counter() - started
-    check_finite(plan.grid, floats, plan.n)
+    check(plan.n)
     return plan.n, None, time.perf_counter() - started
 
 
