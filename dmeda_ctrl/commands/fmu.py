@@ -23,21 +23,19 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from typing import Any
 
 from ..cli import (
     ArgumentParser,
     _common_options,
-    add_output_file,
     emit,
     nonnegative_float,
     positive_float,
-    positive_int,
 )
 from ..errors import FMUInputError
 from . import config_from_args
 from .fmu_cosim import compare_native, discrete_controller
+from .fmu_system import check_result_file, output_arguments, run_system, show_value, write_csv
 from .model_options import (
     RobotOption,
     add_model_arguments,
@@ -220,73 +218,8 @@ def _cosim_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--compare", action="store_true", help="also run the native simulation and report the difference"
     )
-    p.add_argument(
-        "--record",
-        nargs="+",
-        metavar="PATTERN",
-        help="--system: FMU outputs to record, as instance.output patterns (default: the connected "
-        "outputs and the Float64/Real ones)",
-    )
-    add_output_file(
-        p,
-        "--csv",
-        metavar="FILE",
-        help="write the recorded outputs; the suffix chooses the format: .csv (every float exact), "
-        ".npz (NumPy) or .mat (MATLAB v5)",
-    )
-    add_output_file(
-        p,
-        "--plot",
-        metavar="FILE",
-        help="--system: plot the recorded outputs, one axis per unit (.png or .svg, by the suffix)",
-    )
-    _system_master_arguments(p)
-    p.add_argument(
-        "--out",
-        metavar="DIR",
-        help="--system: write a summary folder (index.html, result.csv, signals.png, summary.json)",
-    )
-    p.add_argument(
-        "--force", action="store_true", help="with --out: replace DIR if it holds earlier output of dmeda"
-    )
-    add_output_file(
-        p,
-        "--export-ssp",
-        metavar="OUT.ssp",
-        default=None,
-        help="--system: also write the system as an SSP archive (the FMUs, values, step and duration of the run)",
-    )
+    output_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-
-
-def _system_master_arguments(p: argparse.ArgumentParser) -> None:
-    """The ``--system`` options of algebraic loops and parallel stepping."""
-    p.add_argument(
-        "--algebraic-loops",
-        choices=("solve", "refuse"),
-        default=None,
-        help="--system: solve a loop of direct-feedthrough signals by Newton iteration at each "
-        "communication point (default), or refuse it before the run",
-    )
-    p.add_argument(
-        "--loop-tolerance",
-        type=positive_float,
-        default=None,
-        help="--system: Newton tolerance of algebraic loops, |r| <= tol * max(1, |x|) (default 1e-10)",
-    )
-    p.add_argument(
-        "--loop-iterations",
-        type=positive_int,
-        default=None,
-        help="--system: Newton iterations allowed per loop and communication point (default 50)",
-    )
-    p.add_argument(
-        "--threads",
-        type=positive_int,
-        default=None,
-        help="--system: threads stepping the FMUs of a communication step concurrently (default 1; "
-        "the same numbers; at most DMEDA_MAX_WORKERS)",
-    )
 
 
 def _check_export_options(args: argparse.Namespace, kind: str) -> None:
@@ -468,21 +401,6 @@ def _validate(args: argparse.Namespace) -> int:
     return 0 if info["valid"] else 1
 
 
-def _write_csv(path: str, columns: dict[str, Any]) -> None:
-    """Write the columns atomically: ``.csv``, ``.npz`` or ``.mat`` by the suffix."""
-    from ..fmu.results import write_columns
-
-    write_columns(path, columns)
-
-
-def _check_result_file(args: argparse.Namespace) -> None:
-    """Refuse an unknown ``--csv`` suffix before any work (exit 2 naming the valid ones)."""
-    if getattr(args, "csv", None):
-        from ..fmu.results import result_format
-
-        result_format(args.csv, "--csv")
-
-
 def _final(res: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for n in res.dtype.names:
@@ -497,7 +415,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from ..fmu.simulate import result_columns, simulate_with_fmpy
 
     starts = _pairs(args.set, "--set")
-    _check_result_file(args)
+    check_result_file(args)
     res = simulate_with_fmpy(
         args.fmu,
         duration=args.duration,
@@ -520,127 +438,14 @@ def _simulate(args: argparse.Namespace) -> int:
         "csv": args.csv,
     }
     if args.csv:
-        _write_csv(args.csv, columns)
+        write_csv(args.csv, columns)
 
     def text() -> str:
         lines = [f"{args.fmu}: {res.size} samples to t = {final['time']:g} s"]
-        return "\n".join(lines + [f"  {k} = {_show(v)}" for k, v in final.items() if k != "time"])
+        return "\n".join(lines + [f"  {k} = {show_value(v)}" for k, v in final.items() if k != "time"])
 
     emit(args, payload, text)
     return 0
-
-
-def _show(v: Any) -> str:
-    if isinstance(v, float):
-        return f"{v:.9g}"
-    if isinstance(v, list):
-        return "[" + ", ".join(_show(x) for x in v) + "]"
-    return str(v)
-
-
-def _system(args: argparse.Namespace, config: Any) -> int:
-    from ..fmu.results import result_format
-    from ..fmu.systemfile import load_system
-
-    if args.fmu:
-        raise FMUInputError("give either a plant FMU or --system FILE, not both")
-    for flag in ("map", "compare", "reference", "disturbance", "interface"):
-        if getattr(args, flag):
-            raise FMUInputError(
-                f"--{flag} applies to the plant mode (dmeda fmu cosim FILE.fmu), not to --system"
-                + (" (set the interface per FMU in the system file)" if flag == "interface" else "")
-            )
-    overrides = {"order": args.order, "solver": args.solver, "me_step": args.me_step}
-    overrides.update({"tolerance": args.tolerance, "timeout": args.timeout or None})
-    if args.coupling != "zoh":
-        overrides["coupling"] = args.coupling
-    if args.record:
-        overrides["record"] = tuple(args.record)
-    _check_result_file(args)
-    _check_report_options(args)
-    overrides.update({"algebraic_loops": args.algebraic_loops, "threads": args.threads})
-    overrides.update({"loop_tolerance": args.loop_tolerance, "loop_iterations": args.loop_iterations})
-    system, defaults = load_system(args.system, config, **overrides)
-    with system:
-        duration = args.duration if args.duration is not None else defaults.get("duration", 10.0)
-        step = args.step if args.step is not None else defaults.get("step", 1e-3)
-        units = _units(system) if args.plot or args.out else {}
-        start_time = float(defaults.get("start_time", 0.0))
-        streamed = args.csv if args.csv and result_format(args.csv) == "csv" else None
-        res = system.run(duration, step, start_time=start_time, csv=streamed)  # .csv: while stepping
-        discarded = res.stopped is not None and res.stopped["kind"] == "discard"
-        if args.export_ssp and not discarded:
-            system.to_ssp(args.export_ssp, duration, step, start_time)
-    payload = {
-        "system": args.system,
-        **res.to_dict(),
-        "csv": args.csv,
-        "plot": args.plot,
-        "out": args.out,
-        "ssp": args.export_ssp,
-    }
-    if not discarded:
-        _write_outputs(args, res, units, csv_written=streamed is not None)
-    if res.stopped is not None:
-        sys.stderr.write(f"dmeda fmu cosim: stopped early: {res.stopped['message']}\n")
-
-    def text() -> str:
-        m = res.meta
-        head = f"{args.system}: {m['steps']} steps of h = {m['step']:g} s ({m['order']}, {m['coupling']})"
-        if m.get("last_step", m["step"]) != m["step"]:
-            head += f", the last shortened to {m['last_step']:.6g} s to end at t = {res.time[-1]:g} s"
-        sps = m["steps_per_second"]
-        lines = [head + (f", {sps:.0f} steps/s" if sps else "")]
-        return "\n".join(lines + [f"  {k} = {_show(v)}" for k, v in res.final().items()])
-
-    emit(args, payload, text)
-    return 1 if discarded else 0
-
-
-def _check_report_options(args: argparse.Namespace) -> None:
-    """Refuse an unknown ``--plot`` suffix and an ``--out`` folder that may not be written (exit 2)."""
-    if args.plot:
-        from ..fmu.cosim_report import plot_format
-
-        plot_format(args.plot, "--plot")
-    if args.force and not args.out:
-        raise FMUInputError("--force goes with --out DIR (it replaces an earlier dmeda output folder)")
-    if args.out:
-        from pathlib import Path
-
-        from ..io import check_output_directory
-
-        folder = Path(args.out).resolve()
-        for flag in ("csv", "plot"):
-            path = getattr(args, flag)
-            if path and folder in Path(path).resolve().parents:
-                raise FMUInputError(
-                    f"--{flag} {path} is inside --out {args.out}: the folder holds only what the summary "
-                    "writes (its result.csv and signals.png); write the file elsewhere"
-                )
-        check_output_directory(args.out, args.force)
-
-
-def _units(system: Any) -> dict[str, str]:
-    from ..fmu.cosim_report import signal_units
-
-    return signal_units(system.blocks.values(), system.connections)
-
-
-def _write_outputs(args: argparse.Namespace, res: Any, units: dict[str, str], csv_written: bool) -> None:
-    """``--csv`` (.npz/.mat; a .csv was written while stepping), ``--plot`` and ``--out`` of a system run."""
-    if args.csv and not csv_written:
-        _write_csv(args.csv, res.columns())
-    if args.plot:
-        from ..fmu.cosim_report import write_plot
-
-        write_plot(args.plot, res, units, title=args.system)
-    if args.out:
-        from ..fmu.cosim_report import write_summary
-        from ..io import output_directory
-
-        with output_directory(args.out, "dmeda fmu cosim", args.force) as tmp:
-            write_summary(tmp, res, units, args.system)
 
 
 def _check_plant_solver(args: argparse.Namespace, step: float) -> None:
@@ -688,7 +493,7 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
     if args.system and args.period is not None:
         raise FMUInputError("--period applies to the plant mode (dmeda fmu cosim FILE.fmu), not to --system")
     if args.system:
-        return _system(args, config)
+        return run_system(args, config)
     if not args.fmu:
         raise FMUInputError("give a plant FMU or --system FILE")
     check_period_args(args)
@@ -706,7 +511,7 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
                 "FMU with the native controller)"
             )
     mapping = _pairs(args.map, "--map")
-    _check_result_file(args)
+    check_result_file(args)
     duration = 10.0 if args.duration is None else args.duration
     step = (1e-3 if args.period is None else args.period) if args.step is None else args.step
     _check_plant_solver(args, step)
@@ -731,7 +536,7 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
     if args.compare:
         payload.update(compare_native(loop, ctrl, res, step, args.me_step))
     if args.csv:
-        _write_csv(args.csv, dict(res.columns()))
+        write_csv(args.csv, dict(res.columns()))
     m = res.metrics
     emit(
         args,
