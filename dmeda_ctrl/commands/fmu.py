@@ -289,153 +289,70 @@ def _system_master_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _check_export_options(args: argparse.Namespace, kind: str) -> None:
-    """Refuse an option the chosen --kind would ignore (exit 2), instead of dropping it."""
-    if args.disturbance is not None and kind != "closed-loop":
-        raise FMUInputError(
-            f"--disturbance applies to --kind closed-loop; the {kind} FMU has no disturbance to choose"
-        )
-    if args.reference is not None and kind not in ("closed-loop", "controller"):
-        raise FMUInputError(f"--reference applies to --kind closed-loop or controller, not {kind}")
-
-
-def _export(args, config) -> int:
-    from ..fmu.build import DEFAULT_FIXED_STEP
-    from ..fmu.export import (
-        export_closed_loop_fmu,
-        export_controller_fmu,
-        export_model,
-        export_plant_fmu,
-        load_model,
-    )
+def _export(args: argparse.Namespace) -> int:
+    """``dmeda fmu export``: the options mapped to :func:`~dmeda_ctrl.fmu.loop_export.export_loop_fmu`."""
+    from ..fmu.loop_export import check_export_options, export_loop_fmu
 
     robot = is_robot_args(args)
+    ml = model_from_args(args) if robot else None  # the robot's configuration with its --set parameters
     kind = args.kind or ("model" if not robot and ":" in args.model else "plant")
     if kind == "model" and (robot or ":" not in args.model):
         raise FMUInputError("--model FILE.py:FUNC goes with --kind model (or no --kind)")
-    _check_export_options(args, kind)
+    check_export_options(
+        kind,
+        period=args.period,
+        interface=args.interface,
+        fixed_step=args.fixed_step,
+        reference=args.reference,
+        disturbance=args.disturbance,
+    )
     if args.period is not None:
-        res = _export_discrete_controller(args, kind, config)
-        return _report_export(args, res)
-    check_period_args(args)  # --method/--form/--delay-samples without --period
-    args.fixed_step = DEFAULT_FIXED_STEP if args.fixed_step is None else args.fixed_step
-    reference = args.reference or "circle"
-    interface = args.interface or ("me" if args.fmi == 3 else "cs")
-    common = {"fmi": args.fmi, "interface": interface}
-    if not robot and kind != "model":
-        res = _export_model_loop(args, kind, common)
-    elif kind == "model":
-        if args.set or controller_from_args(args).given or args.x0 or args.u0 or args.trim:
-            raise FMUInputError(
-                "--kind model exports what FUNC returns as it is: --set/--output/--b0/... go with "
-                "--kind plant|closed-loop|controller"
-            )
-        kwargs = load_model(args.model)
-        kwargs.setdefault("step", args.fixed_step)
-        res = export_model(kwargs.pop("ode"), args.out, **common, **kwargs)
-    elif kind == "plant":
-        res = export_plant_fmu(args.out, config.robot, fixed_step=args.fixed_step, **common)
-    elif kind == "controller":
-        res = export_controller_fmu(
-            args.out, reference=reference, config=config, fixed_step=args.fixed_step, **common
-        )
-    else:
-        res = export_closed_loop_fmu(
-            args.out,
-            reference=reference,
-            config=config,
-            disturbance=args.disturbance or "constant",
-            fixed_step=args.fixed_step,
-            **common,
-        )
+        check_robot_options(args)
+    check_period_args(args)  # --method/--form/--delay-samples without --period; the period > 0
+    if kind == "model":
+        return _report_export(args, _export_as_it_is(args))
+    check_robot_options(args)
+    if ml is None:
+        ml = _plant_model(args) if kind == "plant" else model_from_args(args)
+    period: dict[str, Any] = {}
+    if args.period is not None:
+        period = {"period": args.period, "method": args.method or "zoh", "form": args.form or "predictive"}
+        period["delay_samples"] = args.delay_samples or 0
+    res = export_loop_fmu(
+        ml,
+        kind,
+        args.out,
+        fmi=args.fmi,
+        interface=args.interface,
+        fixed_step=args.fixed_step,
+        reference=args.reference,
+        disturbance=args.disturbance,
+        **period,
+    )
     return _report_export(args, res)
 
 
-def _report_export(args: argparse.Namespace, res: Any) -> int:
-    """Print what ``fmu export`` wrote."""
-    d = res.to_dict()
-    emit(
-        args,
-        d,
-        f"wrote {d['path']} ({d['kind']}, FMI {d['fmi_version']} {d['interface']}, "
-        f"{len(d['variables'])} variables); validate_fmu: no problems",
-    )
-    return 0
+def _export_as_it_is(args: argparse.Namespace) -> Any:
+    """``--kind model``: what ``FILE.py:FUNC`` returns, exported as it is (:func:`export_model`)."""
+    from ..fmu.build import DEFAULT_FIXED_STEP
+    from ..fmu.export import export_model, load_model
 
-
-def _export_discrete_controller(args: argparse.Namespace, kind: str, config: Any) -> Any:
-    """``--kind controller --period T``: the discrete controller as a CS FMU.
-
-    The controller of :func:`~dmeda_ctrl.models.discrete_control.discretise`, started from
-    the loop's operating point like ``dmeda track --model … --period T``
-    (:func:`~dmeda_ctrl.models.sampled_loop.simulate_sampled_loop`); the robot's discrete
-    DME-DA started like ``dmeda track --period T``
-    (:func:`~dmeda_ctrl.fmu.discrete_controller.robot_discrete_controller`).
-    """
-    from ..fmu.discrete_controller import export_discrete_controller_fmu
-    from ..models.model_file import identifier_from
-
-    if kind != "controller":
-        raise FMUInputError(f"--period applies to --kind controller (the discrete controller), not {kind}")
-    if args.interface == "me":
+    if args.set or controller_from_args(args).given or args.x0 or args.u0 or args.trim:
         raise FMUInputError(
-            "--period exports a Co-Simulation FMU (its communication step is T): drop --interface me"
+            "--kind model exports what FUNC returns as it is: --set/--output/--b0/... go with "
+            "--kind plant|closed-loop|controller"
         )
-    if args.fixed_step is not None:
-        raise FMUInputError("--fixed-step does not apply with --period: the FMU steps at T")
-    check_robot_options(args)
-    check_period_args(args)
-    ctrl = _discrete_controller(args, config)
-    obs = ctrl.observer
-    if not obs.is_stable:
-        raise FMUInputError(
-            f"the {obs.method} observer is unstable at --period {args.period:g} (pole modulus "
-            f"{obs.spectral_radius:.3g}); use --method zoh or a shorter period"
-        )
-    return export_discrete_controller_fmu(ctrl, args.out, fmi=args.fmi, identifier=identifier_from(args.out))
+    kwargs = load_model(args.model)
+    kwargs.setdefault("step", DEFAULT_FIXED_STEP if args.fixed_step is None else args.fixed_step)
+    interface = args.interface or ("me" if args.fmi == 3 else "cs")
+    return export_model(kwargs.pop("ode"), args.out, fmi=args.fmi, interface=interface, **kwargs)
 
 
-def _discrete_controller(args: argparse.Namespace, config: Any) -> Any:
-    """The discrete controller of ``fmu export --kind controller --period T`` (robot or --model)."""
-    import dataclasses
-
-    import numpy as np
-
-    from ..fmu.discrete_controller import robot_discrete_controller
-    from ..models.adrc import ADRCLoop
-    from ..models.discrete_control import discretise
-
-    method, form, delay = args.method or "zoh", args.form or "predictive", args.delay_samples or 0
-    if is_robot_args(args):
-        return robot_discrete_controller(
-            args.period,
-            method,
-            form,
-            reference=args.reference or "circle",
-            config=config,
-            delay_samples=delay,
-        )
-    ml = model_from_args(args)
-    if not isinstance(ml.loop, ADRCLoop):
-        raise FMUInputError(
-            f"{ml.name}: --period discretises an ADRC loop's controller; this loop is not one"
-        )
-    ctrl = discretise(ml.loop, args.period, method, form, delay_samples=delay)
-    n_plant = ml.loop.states.group("plant").size
-    x0 = np.asarray(ml.x0, dtype=float)  # a loop closed here always has its operating point
-    return dataclasses.replace(ctrl, initial_state=ctrl.state_from_observer(x0[n_plant:]))
-
-
-def _export_model_loop(args: argparse.Namespace, kind: str, common: dict[str, Any]) -> Any:
-    """``--model NAME|FILE.py:FUNC --kind plant|closed-loop|controller`` (:func:`export_model_loop`)."""
-    from ..fmu.export import export_model_loop
+def _plant_model(args: argparse.Namespace) -> Any:
+    """``--model NAME|FILE.py:FUNC --kind plant``: the model not closed, its ``--set``/``[parameters]`` values."""
+    from ..fmu.export import resolve_plant
     from ..models.user_model import load_model_config
 
-    check_robot_options(args)
-    if kind != "plant":
-        return export_model_loop(
-            args.model, kind, args.out, ml=model_from_args(args), step=args.fixed_step, **common
-        )
     if controller_from_args(args).given or args.x0 or args.u0 or args.trim:
         raise FMUInputError(
             "--kind plant exports the model without a controller: drop --output/--b0/.../--x0/--u0/--trim"
@@ -448,7 +365,19 @@ def _export_model_loop(args: argparse.Namespace, kind: str, common: dict[str, An
             sets[name] = float(value)
         except ValueError:
             raise FMUInputError(f"--set {name}={value}: not a number") from None
-    return export_model_loop(args.model, kind, args.out, parameters=sets, step=args.fixed_step, **common)
+    return resolve_plant(args.model, sets)
+
+
+def _report_export(args: argparse.Namespace, res: Any) -> int:
+    """Print what ``fmu export`` wrote."""
+    d = res.to_dict()
+    emit(
+        args,
+        d,
+        f"wrote {d['path']} ({d['kind']}, FMI {d['fmi_version']} {d['interface']}, "
+        f"{len(d['variables'])} variables); validate_fmu: no problems",
+    )
+    return 0
 
 
 def _validate(args: argparse.Namespace) -> int:
@@ -771,8 +700,8 @@ def run(args: argparse.Namespace) -> int:
     int
         Exit status.
     """
-    if args.fmu_command == "export":  # the robot's configuration with its --set parameters
-        return _export(args, model_from_args(args).config if is_robot_args(args) else None)
+    if args.fmu_command == "export":
+        return _export(args)
     if args.fmu_command == "validate":
         return _validate(args)
     if args.fmu_command == "simulate":

@@ -30,7 +30,12 @@ from .build import ExportResult, export_spec
 from .ode import model_spec
 from .spec import ModelSpec
 
-__all__ = ["discrete_controller_spec", "export_discrete_controller_fmu", "robot_discrete_controller"]
+__all__ = [
+    "discrete_controller_spec",
+    "export_discrete_controller_fmu",
+    "loop_discrete_controller",
+    "robot_discrete_controller",
+]
 
 
 def _signals(controller: Any) -> tuple[Layout, Layout]:
@@ -103,6 +108,52 @@ def robot_discrete_controller(
     eso0 = closed_loop(config, reference).x0()[5:9]
     start = np.concatenate([eso0, np.zeros(ctrl.n_state - eso0.size)])
     return dataclasses.replace(ctrl, initial_state=start)
+
+
+def loop_discrete_controller(
+    ml: Any, period: float, method: str = "zoh", form: str = "predictive", *, delay_samples: int = 0
+) -> Any:
+    """The discrete controller of a resolved ``--model`` started as ``dmeda track --model … --period T`` starts it.
+
+    :func:`~dmeda_ctrl.models.discrete_control.discretise` of the ADRC loop, its state
+    started at the loop's operating point (the ESO's part of ``ml.x0``), as
+    :func:`~dmeda_ctrl.models.sampled_loop.simulate_sampled_loop` starts it.
+
+    Parameters
+    ----------
+    ml : ModelLoop
+        From :func:`~dmeda_ctrl.models.entry.resolve_model` (an ADRC loop; not the robot:
+        :func:`robot_discrete_controller`).
+    period : float
+        Sample period T [s].
+    method, form : str
+        ESO discretisation.
+    delay_samples : int
+        Computation delay N [samples].
+
+    Returns
+    -------
+    DiscreteController
+        The controller at period T with the operating point's observer state.
+
+    Raises
+    ------
+    FMUInputError
+        The loop is not an ADRC loop.
+    ModelError
+        A bad period, method, form or delay.
+    """
+    from dmeda_ctrl.models.adrc import ADRCLoop
+    from dmeda_ctrl.models.discrete_control import discretise
+
+    if not isinstance(ml.loop, ADRCLoop):
+        raise FMUInputError(
+            f"{ml.name}: --period discretises an ADRC loop's controller; this loop is not one"
+        )
+    ctrl = discretise(ml.loop, period, method, form, delay_samples=delay_samples)
+    n_plant = ml.loop.states.group("plant").size
+    x0 = np.asarray(ml.x0, dtype=float)  # a loop closed here always has its operating point
+    return dataclasses.replace(ctrl, initial_state=ctrl.state_from_observer(x0[n_plant:]))
 
 
 def discrete_controller_spec(controller: Any, identifier: str = "dmeda_discrete_controller") -> ModelSpec:

@@ -13,6 +13,7 @@ The plant, closed-loop and controller exporters are users of the same path as
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Mapping
 from typing import Any
@@ -36,6 +37,7 @@ __all__ = [
     "MODEL_KEYS",
     "LOOP_KINDS",
     "export_model_loop",
+    "resolve_plant",
 ]
 
 #: What :func:`export_model_loop` exports of a ``--model``.
@@ -344,38 +346,83 @@ def load_model(reference: str) -> dict[str, Any]:
     return load_model_arguments(reference, FMUInputError)
 
 
-def _plant_source(model: str, parameters: Mapping[str, Any]) -> dict[str, Any]:
-    """:func:`export_model` arguments of the plant of ``--model`` (a built-in or FILE.py:FUNC)."""
+def resolve_plant(model: str, parameters: Mapping[str, Any] | None = None) -> Any:
+    """The ``--model`` of a plant FMU, not closed: a :class:`~dmeda_ctrl.models.entry.ModelLoop` with the plant.
+
+    :func:`~dmeda_ctrl.models.entry.resolve_model` closes a model with ADRC (it needs the
+    controller settings); the plant FMU exports the model as its function returns it, so
+    here the model is only named and its parameters set.
+
+    Parameters
+    ----------
+    model : str
+        A built-in name or ``FILE.py:FUNC`` (not the robot: its plant is ``resolve_model("robot")``'s).
+    parameters : mapping, optional
+        Parameter values by name (``--set``), checked against the model's.
+
+    Returns
+    -------
+    ModelLoop
+        ``model`` the named model (``loop`` None), or, when the function returns an ADRC
+        loop, ``loop`` that loop with the parameters set.
+
+    Raises
+    ------
+    FMUInputError
+        A failing model file, unknown parameters or parameters without values, a returned
+        closed loop that has no separate plant (not an ADRC loop).
+    """
+    from dmeda_ctrl.errors import ModelError
     from dmeda_ctrl.models.adrc import ADRCLoop
-    from dmeda_ctrl.models.adrc_parts import plant_inputs
     from dmeda_ctrl.models.builtin import BUILTIN_MODELS
-    from dmeda_ctrl.models.entry import is_loop
+    from dmeda_ctrl.models.entry import ModelLoop, is_loop
     from dmeda_ctrl.models.model_file import model_arguments, run_model_file
     from dmeda_ctrl.models.user_model import named_model, set_parameters
 
+    parameters = dict(parameters or {})
     if model in BUILTIN_MODELS:
         value, where = BUILTIN_MODELS[model].build(), f"--model {model}"
     else:
         value, where = run_model_file(model, FMUInputError)
-    if is_loop(value):
-        if not isinstance(value, ADRCLoop):
-            raise FMUInputError(
-                f"{where} returned a closed loop that is not an ADRC loop: it has no separate "
-                "plant; export --kind closed-loop"
-            )
-        lay = set_parameters(value.parameters, parameters, "--set")
-        return dict(
-            ode=value.plant,
-            states=value.states.group("plant").renamed("x"),
-            inputs=plant_inputs(value),
-            parameters=lay,
+    try:
+        if is_loop(value):
+            if not isinstance(value, ADRCLoop):
+                raise FMUInputError(
+                    f"{where} returned a closed loop that is not an ADRC loop: it has no separate "
+                    "plant; export --kind closed-loop"
+                )
+            lay = set_parameters(value.parameters, parameters, "--set")
+            return ModelLoop(name=model, loop=dataclasses.replace(value, parameters=lay), p0=lay.defaults)
+        named = named_model(model_arguments(value, where, FMUInputError), where).with_parameters(parameters)
+        named.require_defined(where)
+    except ModelError as exc:
+        raise FMUInputError(str(exc)) from None
+    return ModelLoop(name=model, model=named, p0=named.p0)
+
+
+def _plant_source(ml: Any) -> dict[str, Any]:
+    """:func:`export_model` arguments of the plant of a resolved (or :func:`resolve_plant`) ``--model``."""
+    from dmeda_ctrl.models.adrc import ADRCLoop
+    from dmeda_ctrl.models.adrc_parts import plant_inputs
+
+    if ml.model is not None:
+        named = ml.model
+        out = dict(ode=named.f, states=named.states, inputs=named.inputs, parameters=named.parameters)
+        if named.output_function is not None:
+            out["outputs"] = named.output_function
+        return out
+    loop = ml.loop
+    if not isinstance(loop, ADRCLoop):
+        raise FMUInputError(
+            f"--model {ml.name} is a closed loop that is not an ADRC loop: it has no separate plant; "
+            "export --kind closed-loop"
         )
-    named = named_model(model_arguments(value, where, FMUInputError), where).with_parameters(parameters)
-    named.require_defined(where)
-    out = dict(ode=named.f, states=named.states, inputs=named.inputs, parameters=named.parameters)
-    if named.output_function is not None:
-        out["outputs"] = named.output_function
-    return out
+    return dict(
+        ode=loop.plant,
+        states=loop.states.group("plant").renamed("x"),
+        inputs=plant_inputs(loop),
+        parameters=loop.parameters,
+    )
 
 
 def _loop_source(ml: Any, kind: str) -> dict[str, Any]:
@@ -415,7 +462,7 @@ def export_model_loop(
     ml: Any = None,
     parameters: Mapping[str, Any] | None = None,
     fmi: Any = "3.0",
-    interface: str = "me",
+    interface: str | None = "me",
     step: float | None = None,
 ) -> ExportResult:
     """Export the plant, the closed loop or the controller of a ``--model`` as a validated FMU.
@@ -438,9 +485,10 @@ def export_model_loop(
         Target ``.fmu`` file.
     ml : ModelLoop, optional
         The resolved loop (:func:`~dmeda_ctrl.models.entry.resolve_model`); required for
-        ``closed-loop`` and ``controller``.
+        ``closed-loop`` and ``controller``; for ``plant`` its plant is exported (without
+        *ml*, *model* is resolved by :func:`resolve_plant` with *parameters*).
     parameters : mapping, optional
-        ``--set`` values (``plant``; a resolved loop already carries them).
+        ``--set`` values (``plant`` without *ml*; a resolved loop already carries them).
     fmi, interface, step : optional
         As for :func:`export_model`.
 
@@ -465,13 +513,15 @@ def export_model_loop(
         raise FMUInputError(
             "the robot exports through export_plant_fmu / export_closed_loop_fmu / export_controller_fmu"
         )
+    if ml is not None and parameters:
+        raise FMUInputError(
+            "parameters go with a model name: the resolved loop ml already carries its values"
+        )
+    if ml is None and kind != "plant":
+        raise FMUInputError(f"--kind {kind} needs the resolved loop (ml=resolve_model(...))")
+    ml = resolve_plant(model, parameters) if ml is None else ml
     try:
-        if kind == "plant":
-            kwargs = _plant_source(model, parameters or {})
-        elif ml is None:
-            raise FMUInputError(f"--kind {kind} needs the resolved loop (ml=resolve_model(...))")
-        else:
-            kwargs = _loop_source(ml, kind)
+        kwargs = _plant_source(ml) if kind == "plant" else _loop_source(ml, kind)
     except ModelError as exc:
         raise FMUInputError(str(exc)) from None
     spec = model_spec(**kwargs, identifier=identifier_from(path), description=f"{model} ({kind})")
