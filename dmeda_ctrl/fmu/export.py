@@ -369,8 +369,8 @@ def resolve_plant(model: str, parameters: Mapping[str, Any] | None = None) -> An
     Raises
     ------
     FMUInputError
-        A failing model file, unknown parameters or parameters without values, a returned
-        closed loop that has no separate plant (not an ADRC loop).
+        The robot, a failing model file, unknown parameters or parameters without values, a
+        returned closed loop that has no separate plant (not an ADRC loop).
     """
     from dmeda_ctrl.errors import ModelError
     from dmeda_ctrl.models.adrc import ADRCLoop
@@ -379,6 +379,10 @@ def resolve_plant(model: str, parameters: Mapping[str, Any] | None = None) -> An
     from dmeda_ctrl.models.model_file import model_arguments, run_model_file
     from dmeda_ctrl.models.user_model import named_model, set_parameters
 
+    if model == "robot":
+        raise FMUInputError(
+            "the robot's plant is resolve_model('robot')'s: export_loop_fmu(ml, 'plant', ...)"
+        )
     parameters = dict(parameters or {})
     if model in BUILTIN_MODELS:
         value, where = BUILTIN_MODELS[model].build(), f"--model {model}"
