@@ -3,7 +3,9 @@
 Public API (imported lazily, so ``import dmeda_ctrl.fmu`` stays cheap):
 
 - :func:`export_model` (any CasADi ``ode(x, u, p)`` with names), :func:`export_plant_fmu`,
-  :func:`export_closed_loop_fmu`, :func:`export_controller_fmu` (:mod:`.export`)
+  :func:`export_closed_loop_fmu`, :func:`export_controller_fmu` (:mod:`.export`), and
+  :func:`export_loop_fmu`, the one entry point of ``dmeda fmu export`` for any resolved
+  model, the robot included (:mod:`.loop_export`)
 - :func:`open_fmu`, :func:`inspect_fmu` (:mod:`.reader`)
 - :func:`simulate_with_fmpy`, :func:`input_table` (:mod:`.simulate`)
 - :class:`System`, :class:`SystemOptions` (:mod:`.system`): FMUs and native blocks
@@ -24,7 +26,8 @@ the prepared run (:mod:`.plan` with the algebraic-loop solvers of :mod:`.algebra
 (:mod:`.master`), system files (:mod:`.systemspec`, :mod:`.ssp`, :mod:`.systemfile`) and the
 benchmark.  The export side: units and the model spec (:mod:`.units`, :mod:`.spec`), the
 specs of any ODE and of the robot (:mod:`.ode`, :mod:`.robot`), the model description and
-the build (:mod:`.description`, :mod:`.build`), and :mod:`.export`.
+the build (:mod:`.description`, :mod:`.build`), :mod:`.export`, the discrete controller
+(:mod:`.discrete_controller`) and the entry point of every loop (:mod:`.loop_export`).
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ _WHERE = {
     "export_controller_fmu": "export",
     "export_plant_fmu": "export",
     "export_closed_loop_fmu": "export",
+    "export_loop_fmu": "loop_export",
     "open_fmu": "reader",
     "inspect_fmu": "reader",
     "simulate_with_fmpy": "simulate",
