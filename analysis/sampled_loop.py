@@ -49,6 +49,7 @@ from .sampled_margins import discrete_margins, w_plane, zoh_matrices
 __all__ = [
     "SampledLoop",
     "SampledLoopAnalysis",
+    "SampledPoles",
     "sampled_loop",
     "analyse_sampled_loop",
     "discrete_channel",
@@ -334,8 +335,38 @@ def _verdict(A: np.ndarray, names: tuple[str, ...], period: float) -> tuple[str,
     return verdict, f"{label}: " + "; ".join(parts), ev
 
 
+class SampledPoles:
+    """What a sampled loop's verdict and closed-loop poles z give: stability, s-plane poles, damping.
+
+    The base of the sampled analyses' results (:class:`SampledLoopAnalysis` and the robot's
+    :class:`~.sampled_robot.SampledRobotAnalysis`), which hold ``verdict``, ``poles_z`` and
+    ``period``.
+    """
+
+    verdict: str
+    poles_z: np.ndarray
+    period: float
+
+    @property
+    def stable(self) -> bool:
+        """Every closed-loop pole strictly inside the unit circle."""
+        return self.verdict == "stable"
+
+    @property
+    def poles_s(self) -> np.ndarray:
+        """s-plane equivalents ``ln(z)/T`` (principal branch; ``−inf`` for z = 0)."""
+        return _s_plane(self.poles_z, self.period)
+
+    @property
+    def min_damping(self) -> float:
+        """Smallest damping ratio ``−Re s/|s|`` of the oscillatory s-equivalent poles (1 if none)."""
+        s = self.poles_s
+        s = s[np.isfinite(s.real) & (np.abs(s.imag) > 1e-9 * np.maximum(1.0, np.abs(s)))]
+        return float((-s.real / np.abs(s)).min()) + 0.0 if s.size else 1.0
+
+
 @dataclass(frozen=True)
-class SampledLoopAnalysis:
+class SampledLoopAnalysis(SampledPoles):
     """Margins and poles of a sampled loop (:func:`analyse_sampled_loop`).
 
     Attributes
@@ -383,23 +414,6 @@ class SampledLoopAnalysis:
     point: dict[str, dict[str, float]]
     trimmed: bool = False
     notes: tuple[str, ...] = field(default_factory=tuple)
-
-    @property
-    def stable(self) -> bool:
-        """Every closed-loop pole strictly inside the unit circle."""
-        return self.verdict == "stable"
-
-    @property
-    def poles_s(self) -> np.ndarray:
-        """s-plane equivalents ``ln(z)/T`` (principal branch; ``−inf`` for z = 0)."""
-        return _s_plane(self.poles_z, self.period)
-
-    @property
-    def min_damping(self) -> float:
-        """Smallest damping ratio ``−Re s/|s|`` of the oscillatory s-equivalent poles (1 if none)."""
-        s = self.poles_s
-        s = s[np.isfinite(s.real) & (np.abs(s.imag) > 1e-9 * np.maximum(1.0, np.abs(s)))]
-        return float((-s.real / np.abs(s)).min()) + 0.0 if s.size else 1.0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form of ``dmeda analyse loop --model … --period T`` (the continuous keys, plus ``sampling``).

@@ -39,7 +39,7 @@ from dmeda_ctrl.models.robot_loops import pose_from_errors
 
 from .error_models import tracking_error_loop
 from .loops import _CHANNELS, ChannelLoop
-from .sampled_loop import _s_plane, _verdict, discrete_channel
+from .sampled_loop import SampledPoles, _verdict, discrete_channel
 from .sampled_margins import zoh_matrices
 
 __all__ = ["SampledRobotLoop", "SampledRobotAnalysis", "sampled_robot_loop", "analyse_sampled_robot_loop"]
@@ -210,7 +210,7 @@ def sampled_robot_loop(
 
 
 @dataclass(frozen=True)
-class SampledRobotAnalysis:
+class SampledRobotAnalysis(SampledPoles):
     """Margins and poles of the robot's sampled loop (:func:`analyse_sampled_robot_loop`).
 
     Attributes
@@ -262,23 +262,6 @@ class SampledRobotAnalysis:
     observer_stable: bool
     state_names: tuple[str, ...]
     notes: tuple[str, ...] = field(default_factory=tuple)
-
-    @property
-    def stable(self) -> bool:
-        """Every closed-loop pole strictly inside the unit circle."""
-        return self.verdict == "stable"
-
-    @property
-    def poles_s(self) -> np.ndarray:
-        """s-plane equivalents ``ln(z)/T`` (principal branch; ``−inf`` for z = 0)."""
-        return _s_plane(self.poles_z, self.period)
-
-    @property
-    def min_damping(self) -> float:
-        """Smallest damping ratio ``−Re s/|s|`` of the oscillatory s-equivalent poles (1 if none)."""
-        s = self.poles_s
-        s = s[np.isfinite(s.real) & (np.abs(s.imag) > 1e-9 * np.maximum(1.0, np.abs(s)))]
-        return float((-s.real / np.abs(s)).min()) + 0.0 if s.size else 1.0
 
     def channel(self, name: str) -> ChannelLoop:
         """The loop of one channel by name.
