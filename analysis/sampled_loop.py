@@ -339,13 +339,17 @@ class SampledPoles:
     """What a sampled loop's verdict and closed-loop poles z give: stability, s-plane poles, damping.
 
     The base of the sampled analyses' results (:class:`SampledLoopAnalysis` and the robot's
-    :class:`~.sampled_robot.SampledRobotAnalysis`), which hold ``verdict``, ``poles_z`` and
-    ``period``.
+    :class:`~.sampled_robot.SampledRobotAnalysis`), which hold the fields annotated here.
     """
 
     verdict: str
     poles_z: np.ndarray
     period: float
+    method: str
+    form: str
+    delay_samples: int
+    observer_poles_z: np.ndarray
+    observer_stable: bool
 
     @property
     def stable(self) -> bool:
@@ -363,6 +367,27 @@ class SampledPoles:
         s = self.poles_s
         s = s[np.isfinite(s.real) & (np.abs(s.imag) > 1e-9 * np.maximum(1.0, np.abs(s)))]
         return float((-s.real / np.abs(s)).min()) + 0.0 if s.size else 1.0
+
+    def sampling_dict(self) -> dict[str, Any]:
+        """The ``sampling`` entry of the JSON: period, discretisation, Nyquist, the observer's poles.
+
+        Returns
+        -------
+        dict
+            ``period_s``, ``method``, ``form``, ``delay_samples``, ``nyquist_rad_s`` (π/T),
+            ``pole_planes`` (which pole list is in which plane), ``observer_poles_z`` as
+            [re, im] pairs and ``observer_stable``.
+        """
+        return {
+            "period_s": self.period,
+            "method": self.method,
+            "form": self.form,
+            "delay_samples": self.delay_samples,
+            "nyquist_rad_s": math.pi / self.period,
+            "pole_planes": {"closed_loop_poles": "s = ln(z)/T", "closed_loop_poles_z": "z"},
+            "observer_poles_z": [[float(p.real), float(p.imag)] for p in self.observer_poles_z],
+            "observer_stable": self.observer_stable,
+        }
 
 
 @dataclass(frozen=True)
@@ -441,16 +466,7 @@ class SampledLoopAnalysis(SampledPoles):
             "operating_point": self.point,
             "trimmed": self.trimmed,
             "channels": {c.channel: c.to_dict() for c in self.channels},
-            "sampling": {
-                "period_s": self.period,
-                "method": self.method,
-                "form": self.form,
-                "delay_samples": self.delay_samples,
-                "nyquist_rad_s": math.pi / self.period,
-                "pole_planes": {"closed_loop_poles": "s = ln(z)/T", "closed_loop_poles_z": "z"},
-                "observer_poles_z": [[float(p.real), float(p.imag)] for p in self.observer_poles_z],
-                "observer_stable": self.observer_stable,
-            },
+            "sampling": self.sampling_dict(),
             "notes": list(self.notes),
         }
 

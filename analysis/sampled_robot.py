@@ -311,16 +311,7 @@ class SampledRobotAnalysis(SampledPoles):
             "omega_ref": self.omega_ref,
             "states": list(self.state_names),
             "channels": {c.channel: c.to_dict() for c in self.channels},
-            "sampling": {
-                "period_s": self.period,
-                "method": self.method,
-                "form": self.form,
-                "delay_samples": self.delay_samples,
-                "nyquist_rad_s": math.pi / self.period,
-                "pole_planes": {"closed_loop_poles": "s = ln(z)/T", "closed_loop_poles_z": "z"},
-                "observer_poles_z": [[float(p.real), float(p.imag)] for p in self.observer_poles_z],
-                "observer_stable": self.observer_stable,
-            },
+            "sampling": self.sampling_dict(),
             "notes": list(self.notes),
         }
 
