@@ -139,6 +139,12 @@ def test_tests_by_module_and_the_top_level_api(metrics, tmp_path):
     files["tests/fmu/test_b.py"] = ""
     files["tests/test_core_errors.py"] = ""
     files["tests/test_models.py"] = ""  # a package's test module names no module
+    # a leading ``_`` is dropped and an app module directly in dmeda_ctrl/ is ``core``, as
+    # ``.ci/mutation``'s own_name and docs/testing.rst name them
+    files["models/_p.py"] = "x = 1\n"
+    files["tests/test_models_p.py"] = ""
+    files["dmeda_ctrl/cli.py"] = "x = 1\n"
+    files["tests/test_core_cli.py"] = ""
     files["dmeda_ctrl/__init__.py"] = textwrap.dedent(
         """
         from ._lazy import lazy_exports
@@ -151,9 +157,11 @@ def test_tests_by_module_and_the_top_level_api(metrics, tmp_path):
     tree = _tree(tmp_path, files)
     tested = metrics.tests_by_module(tree)
     assert tested["with"] == [
+        "dmeda_ctrl.cli: test_core_cli.py",
         "dmeda_ctrl.errors: test_core_errors.py",
         "dmeda_ctrl.fmu.a: test_fmu_a.py",
         "dmeda_ctrl.fmu.b: fmu/test_b.py",
+        "dmeda_ctrl.models._p: test_models_p.py",
     ]
     assert tested["without"] == [
         "dmeda_ctrl._lazy",
