@@ -40,6 +40,8 @@ def _benchmarks_dir() -> Path | None:
 
 SHARED_BENCHMARKS = _benchmarks_dir()
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
+#: the robustness tests' three distributions (tests/test_analysis_robustness*.py)
+ROBUSTNESS_SPECS = ["mass=normal(20,2)", "friction_theta=uniform(1.5,2.5)", "disturbance_x=scale(0.8,1.2)"]
 
 
 def _register_fixture_module(name: str, path: Path) -> None:

@@ -20,6 +20,8 @@ from dmeda_ctrl.analysis.distributions import (
     parse_distribution,
     parse_distribution_list,
 )
+from dmeda_ctrl.analysis.robot_sweep import LoopSpec
+from dmeda_ctrl.analysis.robustness_design import parse_distributions
 from dmeda_ctrl.errors import ConfigError
 
 U = np.array([1e-6, 0.1, 0.25, 0.5, 0.75, 0.9, 1 - 1e-6])
@@ -168,3 +170,43 @@ def test_a_list_keeps_its_order_and_names_each_parameter_once():
         parse_distribution_list(["a=normal(0,1)", "b=normal(0,1)", "a=uniform(0,1)"])
     with pytest.raises(ConfigError, match=r"^give at least one parameter distribution"):
         parse_distribution_list([])
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("mass=nromal(20,2)", "unknown distribution 'nromal'; did you mean 'normal'"),
+        ("mass=normal(20)", "normal takes 2 arguments"),
+        ("mass=uniform(3,1)", "low must be < high"),
+        ("mass=normal(20,-1)", "std must be > 0"),
+        ("mass=loguniform(0,1)", "low must be > 0"),
+        ("mass=normal(20,abc)", "must be numbers"),
+        ("mass", "must look like NAME=KIND"),
+        ("mass=normal(20,inf)", "std must be finite"),
+        ("mass=truncnormal(20,2,5)", "truncnormal takes 2 or 4 arguments"),
+        ("mass=truncnormal(20,2,5,1)", r"truncnormal: low must be < high, got \(5, 1\)"),
+        ("mass=truncnormal(20,2,nan,1)", "truncnormal: low must be < high"),
+        ("mass=truncnormal(20,0)", "truncnormal: std must be > 0"),
+        ("mass=uniform(1,2,3)", "uniform takes 2 arguments"),
+    ],
+)
+def test_bad_distributions_are_one_line_errors(text, match):
+    with pytest.raises(ConfigError, match=match) as info:
+        parse_distribution(text)
+    assert "\n" not in str(info.value)
+
+
+def test_a_normal_within_the_bounds_at_its_reach_is_taken():
+    """mass=normal(20,2) reaches 20 ± 7.03·2 = [5.93, 34.07] kg: within mass > 0, so taken; its
+    reach is exactly that of its quantiles (the design points stop 1e-12 from 0 and 1)."""
+    from scipy.special import ndtri
+
+    from dmeda_ctrl.analysis.distributions import NORMAL_REACH, U_MARGIN
+
+    assert NORMAL_REACH == float(ndtri(1.0 - U_MARGIN)) >= float(-ndtri(U_MARGIN))
+    d = Distribution("normal", 20.0, 2.0)
+    lo, hi = d.support(20.0)
+    ends = d.values(np.array([0.0, 1.0]), 20.0)
+    assert lo <= ends[0] < lo + 1e-4 and ends[1] == pytest.approx(hi, abs=1e-12)
+    loop = LoopSpec(reference="line").build()
+    assert parse_distributions(["mass=normal(20,2)"], loop)["mass"] == d
