@@ -96,6 +96,17 @@ def run_cli(*args: str, check: bool = False, timeout: float = 600) -> subprocess
     return proc
 
 
+def analyse_json(capsys, *args):
+    """``dmeda analyse ARGS --json`` in-process: exit 0 and exactly one line (the JSON) on stdout
+    (tests/test_commands_analyse*.py)."""
+    from dmeda_ctrl.cli import main
+
+    assert main(["analyse", *args, "--json"]) == 0
+    out, _err = capsys.readouterr()
+    assert out.count("\n") == 1
+    return out
+
+
 def fd_jacobian(fun, x0, h=1e-6):
     """Central-difference Jacobian of *fun* (array -> array) at *x0*, step *h*."""
     import numpy as np

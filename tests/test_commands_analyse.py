@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import analyse_json as _main_json
 
 from dmeda_ctrl.cli import main
 from dmeda_ctrl.config import ESOGains
@@ -74,13 +75,6 @@ PLANTS = FIXTURES / "models" / "plants.py"
 MSD = ("--model", f"{PLANTS}:msd", "--output", "pos", "--b0", "1", "--controller-bandwidth", "2")
 
 
-def _main_json(capsys, *args):
-    assert main(["analyse", *args, "--json"]) == 0
-    out, _err = capsys.readouterr()
-    assert out.count("\n") == 1
-    return out
-
-
 @pytest.mark.parametrize(
     ("extra", "kwargs"),
     [
@@ -114,51 +108,6 @@ def test_robot_set_changes_the_robot(capsys):
     # the smoothed yaw friction linearises to F_theta/(I v_s): half of it, a slower lateral pole
     assert "= 125 1/s" in more["notes"][0] and "= 250 1/s" in base["notes"][0]
     assert base["closed_loop_poles"] != more["closed_loop_poles"]
-
-
-def test_loop_of_a_user_model(capsys):
-    d = json.loads(_main_json(capsys, "loop", *MSD))
-    assert d["model"] == f"{PLANTS}:msd" and d["stable"] is True
-    assert d["reason"].startswith("stable: slowest pole")
-    assert set(d["channels"]) == {"F"}
-    ch = d["channels"]["F"]
-    assert isinstance(ch["gain_margin"], float) and ch["gain_margin"] > 1 and 0 < ch["phase_margin_deg"] < 180
-    assert ch["delay_margin_s"] == pytest.approx(
-        np.radians(ch["phase_margin_deg"]) / ch["gain_crossover_rad_s"]
-    )
-
-
-def test_loop_of_the_motor_names_its_uncontrolled_integrator(capsys):
-    args = ("--model", f"{PLANTS}:motor", "--output", "omega", "--b0", "2", "--controller-bandwidth", "5")
-    assert main(["analyse", "loop", *args]) == 0
-    out, _ = capsys.readouterr()
-    assert out.splitlines()[0].endswith("marginally stable: pole 0 from theta (not fed back)")
-
-
-def test_trim_and_config_file(capsys, tmp_path):
-    d = json.loads(_main_json(capsys, "loop", *MSD, "--x0", "pos=0.5", "--trim"))
-    assert d["trimmed"] is True and d["operating_point"]["x"]["eso_z3"] == pytest.approx(-1.0)
-    cfg = tmp_path / "msd.toml"
-    cfg.write_text(
-        '[controller]\noutput = "pos"\nb0 = 1.0\ncontroller_bandwidth = 2.0\n[parameters]\nk = 4.0\n'
-    )
-    e = json.loads(_main_json(capsys, "loop", "--model", f"{PLANTS}:msd", "--config", str(cfg)))
-    assert e["operating_point"]["p"]["k"] == 4.0
-    f = json.loads(
-        _main_json(capsys, "loop", "--model", f"{PLANTS}:msd", "--config", str(cfg), "--set", "k=2")
-    )
-    assert f == {**f, "channels": json.loads(_main_json(capsys, "loop", *MSD))["channels"]}  # CLI wins
-
-
-def test_observer_of_a_user_model(capsys):
-    d = json.loads(_main_json(capsys, "observer", *MSD))
-    assert d["order"] == 3 and d["stable"] is True
-    np.testing.assert_allclose([p[0] for p in d["poles"]], [-10.0] * 3, rtol=1e-4)  # omega_o = 5 omega_c
-    s = json.loads(_main_json(capsys, "observer", *MSD, "--sweep-bandwidth", "5:20:2"))
-    assert [r["bandwidth_rad_s"] for r in s["sweep"]] == pytest.approx([5.0, 20.0])
-    assert all(r["loop_stable"] for r in s["sweep"])
-    b = json.loads(_main_json(capsys, "observer", *MSD, "--bandwidth", "20"))
-    assert b["beta"] == pytest.approx([60.0, 1200.0, 8000.0])
 
 
 def test_robot_sweep_marks_the_recommendation_and_floors_tiny_errors(capsys):
@@ -253,111 +202,6 @@ def test_your_system_page_commands_run_and_print_what_it_shows(capsys, tmp_path,
             printed.append(out.replace(f"{root}/", ""))
         for line in expected:
             assert line in "".join(printed), line
-
-
-# ---------------------------------------------------------------- --period, analyse sampling (issue 28)
-def test_loop_period_gives_the_sampled_margins(capsys):
-    """--period: the continuous JSON keys, z-plane poles, the sampling block; the loss beside."""
-    cont = json.loads(_main_json(capsys, "loop", "--model", "cartpole"))
-    d = json.loads(_main_json(capsys, "loop", "--model", "cartpole", "--period", "0.01", "--form", "current"))
-    assert set(cont["channels"]["F"]) <= set(d["channels"]["F"])
-    assert d["sampling"]["form"] == "current" and d["sampling"]["period_s"] == 0.01
-    assert d["stable"] is True and len(d["closed_loop_poles_z"]) == len(d["closed_loop_poles"])
-    ch = d["channels"]["F"]
-    assert ch["continuous_phase_margin_deg"] == cont["channels"]["F"]["phase_margin_deg"]
-    assert 0 < ch["phase_margin_loss_deg"] < 2
-    # the sampled loop's phase crossover lies just below the continuous one (a small phase loss)
-    gm_c, w_c = cont["channels"]["F"]["gain_margin"], cont["channels"]["F"]["phase_crossover_rad_s"]
-    assert 0.95 * gm_c < ch["gain_margin"] < gm_c and 0.95 * w_c < ch["phase_crossover_rad_s"] < w_c
-
-
-def test_loop_period_of_the_robot_has_the_continuous_keys_and_converges(capsys):
-    """The robot (default model) with --period: every key of its continuous ``analyse loop``
-    JSON (each channel's too), the sampling block and z-plane poles; at T = 1e-5 s each channel's
-    PM within 0.05 deg of the continuous one beside it; the text names both."""
-    cont = json.loads(_main_json(capsys, "loop", "--coordinates", "torque"))
-    d = json.loads(_main_json(capsys, "loop", "--coordinates", "torque", "--period", "1e-5"))
-    assert set(cont) <= set(d) and list(d["channels"]) == list(cont["channels"]) == ["tau_r", "tau_l"]
-    assert d["sampling"]["period_s"] == 1e-5 and d["sampling"]["method"] == "zoh"
-    assert d["coordinates"] == "torque" and d["eso"] == cont["eso"] and d["notes"] == cont["notes"]
-    assert len(d["closed_loop_poles_z"]) == len(d["closed_loop_poles"]) == len(cont["closed_loop_poles"])
-    for name, c in cont["channels"].items():
-        ch = d["channels"][name]
-        assert set(c) <= set(ch) and ch["continuous_phase_margin_deg"] == c["phase_margin_deg"]
-        assert 0 < ch["phase_margin_loss_deg"] <= 0.05
-    assert main(["analyse", "loop", "--period", "1e-3", "--delay-samples", "1", "--outer-loop"]) == 0
-    out, _ = capsys.readouterr()
-    lines = out.splitlines()
-    assert lines[0].startswith("robot: sampled at T = 0.001 s (zoh predictive ESO, delay 1 samples")
-    assert "(kinematic loop closed)" in lines[0] and lines[1].startswith("stable: slowest pole z = ")
-    assert [row.split()[0] for row in lines[4:6]] == ["v", "omega"]
-
-
-def test_sampling_sweep_of_the_robot(capsys):
-    """The robot (default model): its v channel's rows, the 5-deg rule at 1 ms (2.6 deg lost;
-    5.2 at 2 ms), the channel named in the JSON and the text."""
-    args = ("sampling", "--periods", "5e-4:2e-3:3", "--method", "zoh")
-    d = json.loads(_main_json(capsys, *args))
-    assert d["model"] == "robot" and d["channel"] == "v" and d["continuous"]["observer_bandwidth_rad_s"] == 40
-    rows = d["methods"]["zoh"]["rows"]
-    assert [r["period_s"] for r in rows] == pytest.approx([5e-4, 1e-3, 2e-3])
-    assert rows[1]["phase_loss_deg"] < 5.0 < rows[2]["phase_loss_deg"]
-    assert d["recommended"]["period_s"] == pytest.approx(1e-3)
-    assert main(["analyse", *args]) == 0
-    out, _ = capsys.readouterr()
-    assert out.startswith("robot (channel v): continuous PM 79.8 deg at w_gc 99.61 rad/s, w_o 40 rad/s")
-
-
-def test_loop_period_unstable_euler_is_a_result(capsys):
-    assert main(["analyse", "loop", "--model", "cartpole", "--period", "0.3", "--method", "euler"]) == 0
-    out, _ = capsys.readouterr()
-    assert out.splitlines()[1].startswith("unstable: pole z = ") and "observer UNSTABLE" in out
-
-
-def test_sampling_sweep_writes_its_figure(capsys, tmp_path):
-    fig = tmp_path / "pm.png"
-    args = ("sampling", "--model", "cartpole", "--periods", "0.005:0.05:2", "--method", "zoh")
-    d = json.loads(_main_json(capsys, *args, "--figure", str(fig)))
-    assert list(d["methods"]) == ["zoh"] and d["figure"] == str(fig)
-    assert fig.read_bytes()[:4] == b"\x89PNG"
-    assert d["recommended"] == {
-        "method": "zoh",
-        "period_s": 0.05,
-        "rate_hz": pytest.approx(20.0),
-        "omega_o_T": pytest.approx(0.4),
-    }
-    assert main(["analyse", *args]) == 0
-    out, _ = capsys.readouterr()
-    assert "recommended: zoh at T = 0.05 s (20 Hz, w_o T = 0.4)" in out and out.rstrip().splitlines()[
-        -1
-    ].startswith("rule: the largest swept period T")
-
-
-@pytest.mark.parametrize(
-    ("args", "match"),
-    [
-        (("loop", "--period", "0.01", "--coordinates", "wheel"), "invalid choice"),
-        (("loop", "--method", "euler"), "--method needs --period"),
-        (("loop", "--model", "cartpole", "--method", "euler"), "--method needs --period"),
-        (("loop", "--model", "cartpole", "--delay-samples", "1"), "--delay-samples needs --period"),
-        (("loop", "--model", "cartpole", "--period", "0"), "expected finite number > 0"),
-        (("loop", "--model", "cartpole", "--period", "0.01", "--delay-samples", "65"), "delay_samples"),
-        (
-            ("loop", "--model", f"{PLANTS}:p_controlled_msd", "--period", "0.01"),
-            "discretise needs an ADRCLoop",
-        ),
-        (("sampling", "--periods", "0:1:3"), "LO"),
-        (("sampling", "--model", "cartpole", "--periods", "1:0.1:3"), "LO > HI"),
-        (("sampling", "--model", "cartpole", "--figure", "f.xyz"), "--figure: unsupported format 'xyz'"),
-        (("sampling", "--model", "cartpole", "--max-phase-loss", "-1"), "expected finite number > 0"),
-    ],
-)
-def test_sampled_bad_input_exits_2(args, match, capsys, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    assert main(["analyse", *args]) == 2
-    out, err = capsys.readouterr()
-    assert match in err and err.count("\n") == 1
-    assert out == "" and not any(tmp_path.iterdir())
 
 
 def test_deployment_page_analysis_commands_run_and_print_what_it_shows(capsys, tmp_path, monkeypatch):
