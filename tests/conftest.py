@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import matplotlib
@@ -105,6 +106,28 @@ def analyse_json(capsys, *args):
     out, _err = capsys.readouterr()
     assert out.count("\n") == 1
     return out
+
+
+#: 24 hex digits, as models.compiled names its libraries (tests/test_core_cache.py)
+CACHE_KEY = "0123456789abcdef01234567"
+
+
+@pytest.fixture
+def cache_root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A private cache root (``DMEDA_CACHE_DIR``)."""
+    folder = tmp_path / "cache-root"
+    monkeypatch.setenv("DMEDA_CACHE_DIR", str(folder))
+    monkeypatch.delenv("DMEDA_CACHE_MAX_BYTES", raising=False)
+    return folder
+
+
+def cache_library(folder: Path, name: str, size: int, age: float) -> Path:
+    """A fake compiled library of *size* bytes last used *age* seconds ago."""
+    path = folder / f"{name}_{CACHE_KEY}.so"
+    path.write_bytes(b"\0" * size)
+    t = time.time() - age
+    os.utime(path, (t, t))
+    return path
 
 
 def fd_jacobian(fun, x0, h=1e-6):

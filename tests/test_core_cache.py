@@ -11,29 +11,17 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import CACHE_KEY
+from conftest import cache_library as _lib
 
 from dmeda_ctrl import cache
 from dmeda_ctrl.errors import ConfigError
 
-KEY = "0123456789abcdef01234567"  # 24 hex digits, as models.compiled names its libraries
-
 
 @pytest.fixture
-def root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    """A private cache root (``DMEDA_CACHE_DIR``)."""
-    folder = tmp_path / "cache-root"
-    monkeypatch.setenv("DMEDA_CACHE_DIR", str(folder))
-    monkeypatch.delenv("DMEDA_CACHE_MAX_BYTES", raising=False)
-    return folder
-
-
-def _lib(folder: Path, name: str, size: int, age: float) -> Path:
-    """A fake compiled library of *size* bytes last used *age* seconds ago."""
-    path = folder / f"{name}_{KEY}.so"
-    path.write_bytes(b"\0" * size)
-    t = time.time() - age
-    os.utime(path, (t, t))
-    return path
+def root(cache_root: Path) -> Path:
+    """conftest's private cache root (``DMEDA_CACHE_DIR``)."""
+    return cache_root
 
 
 def test_root_resolution_order(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -182,7 +170,7 @@ def test_every_library_name_of_the_compile_cache_is_owned(root: Path) -> None:
     for i, lib in enumerate(libs):
         lib.write_bytes(b"\0" * 10)
         os.utime(lib, (time.time() - 100 + i, time.time() - 100 + i))
-    foreign = folder / f"f_x{KEY}.so"
+    foreign = folder / f"f_x{CACHE_KEY}.so"
     foreign.write_bytes(b"\0" * 10)
     assert cache.cache_info().entries[0].files == 3
     assert cache.enforce_size_limit("casadi", max_bytes=10) == libs[:2]
@@ -337,19 +325,3 @@ def test_compile_cache_lives_in_the_root_and_is_capped(root: Path, monkeypatch: 
     assert float(second.function(2.0)) == 6.0
     again = compiled.compile_function(ca.Function("cap_test_b", [x], [x * 3]))
     assert again.cached and again.path == second.path
-
-
-def test_cache_command(root: Path, cli) -> None:
-    lib = _lib(cache.cache_dir("casadi"), "f", 64, 0)
-    env_root = str(root)
-    info = cli("cache", "info", "--json", check=True)
-    data = json.loads(info.stdout)
-    assert data["root"] == env_root and data["entries"][0]["files"] == 1
-    assert "casadi" in cli("cache", "info", check=True).stdout
-    cleared = json.loads(cli("cache", "clear", "--kind", "casadi", "--json", check=True).stdout)
-    assert (cleared["files"], cleared["bytes"], cleared["kinds"]) == (1, 64, ["casadi"])
-    assert not lib.exists()
-    bad = cli("cache", "clear", "--kind", "nope")
-    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
-    bad = cli("cache", "info", "--kind", "casadi")
-    assert bad.returncode == 2 and "--kind is an option of 'dmeda cache clear'" in bad.stderr
