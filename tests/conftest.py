@@ -130,6 +130,32 @@ def cache_library(folder: Path, name: str, size: int, age: float) -> Path:
     return path
 
 
+#: the robot plant FMU's measured outputs (tests/test_fmu_system.py, test_fmu_stage.py, test_fmu_runner.py)
+PLANT_MEAS = ("x", "y", "theta", "v", "omega")
+
+
+def plant_ctrl_system(fmi=3, coupling="zoh", order="jacobi", reference="line"):
+    """``(loop, System)``: the robot plant FMU (FMI *fmi*) and the native controller of *loop*."""
+    import dmeda_fmu_test_cache as cache  # registered above
+
+    from dmeda_ctrl.fmu.blocks import FMUBlock
+    from dmeda_ctrl.fmu.master import controller_block
+    from dmeda_ctrl.fmu.system import System, SystemOptions
+
+    loop = cache.closed_loop(reference)
+    plant = FMUBlock("plant", cache.plant_fmu(fmi))
+    ctrl = controller_block(loop, "ctrl")
+    conns = [(f"plant.{n}", f"ctrl.{n}") for n in PLANT_MEAS] + [
+        ("ctrl.tau_r", "plant.tau_r"),
+        ("ctrl.tau_l", "plant.tau_l"),
+    ]
+    x0 = loop.x0()
+    start = {f"plant.{n}": float(v) for n, v in zip(PLANT_MEAS, x0[:5])}
+    return loop, System(
+        [plant, ctrl], conns, start=start, options=SystemOptions(coupling=coupling, order=order)
+    )
+
+
 def fd_jacobian(fun, x0, h=1e-6):
     """Central-difference Jacobian of *fun* (array -> array) at *x0*, step *h*."""
     import numpy as np

@@ -5,47 +5,17 @@ from __future__ import annotations
 import zipfile
 from pathlib import Path
 
-import casadi as ca
 import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 import numpy as np
 import pytest
+from conftest import PLANT_MEAS as _MEAS
+from conftest import plant_ctrl_system as _plant_ctrl
 
-from dmeda_ctrl.errors import DivergenceError, FMUInputError
+from dmeda_ctrl.errors import FMUInputError
 from dmeda_ctrl.fmu.blocks import FMUBlock
 from dmeda_ctrl.fmu.master import controller_block
-from dmeda_ctrl.fmu.native import NativeBlock, SignalBlock
+from dmeda_ctrl.fmu.native import SignalBlock
 from dmeda_ctrl.fmu.system import System, SystemOptions
-
-_MEAS = ("x", "y", "theta", "v", "omega")
-
-
-def _plant_ctrl(fmi=3, coupling="zoh", order="jacobi", reference="line"):
-    loop = cache.closed_loop(reference)
-    plant = FMUBlock("plant", cache.plant_fmu(fmi))
-    ctrl = controller_block(loop, "ctrl")
-    conns = [(f"plant.{n}", f"ctrl.{n}") for n in _MEAS] + [
-        ("ctrl.tau_r", "plant.tau_r"),
-        ("ctrl.tau_l", "plant.tau_l"),
-    ]
-    x0 = loop.x0()
-    start = {f"plant.{n}": float(v) for n, v in zip(_MEAS, x0[:5])}
-    return loop, System(
-        [plant, ctrl], conns, start=start, options=SystemOptions(coupling=coupling, order=order)
-    )
-
-
-def test_stage_system_equals_native_rk4():
-    """Monolithic RK4 over FMU + native controller states = the native RK4 closed loop (1e-10)."""
-    from dmeda_ctrl.models.simulation import simulate
-
-    loop, system = _plant_ctrl(3, coupling="stage")
-    with system:
-        res = system.run(2.0, 1e-3, start_time=float(loop.t0))
-    native = simulate(loop, 2.0, 1e-3, method="rk4")
-    ours = np.column_stack([res.outputs[f"plant.{n}"] for n in _MEAS] + [res.states["ctrl"]])
-    assert ours.shape == native.states.shape
-    assert np.max(np.abs(ours - native.states)) < 1e-10
-    assert np.max(np.abs(res.outputs["ctrl.tau_r"] - native.torque_commands[:, 0])) < 1e-8
 
 
 @pytest.mark.parametrize("order", ["jacobi", "gauss-seidel"])
@@ -181,13 +151,6 @@ def test_shape_double_driving_and_value_errors():
         s.check()
 
 
-def test_a_system_runs_twice_identically():
-    with System([FMUBlock("ball", cache.reference_fmu("BouncingBall", 2), interface="ME")]) as s:
-        a, b = s.run(1.0, 0.01), s.run(1.0, 0.01)
-    assert np.array_equal(a.outputs["ball.h"], b.outputs["ball.h"])
-    assert a.meta["blocks"]["ball"]["event_times"] == b.meta["blocks"]["ball"]["event_times"]
-
-
 def test_one_fmu_without_connections_and_signal_blocks():
     """A single FMU is a valid system; a signal block drives an input (tabulated once)."""
     sig = SignalBlock("u", ["value"], lambda t: np.sin(t).reshape(-1, 1))
@@ -195,47 +158,6 @@ def test_one_fmu_without_connections_and_signal_blocks():
         res = s.run(1.0, 0.1)
     np.testing.assert_allclose(res.outputs["a.Float64_continuous_output"], np.sin(res.time), atol=1e-15)
     np.testing.assert_allclose(res.outputs["u.value"], np.sin(res.time))
-
-
-def test_discard_and_terminate_stop_cleanly(monkeypatch):
-    """fmi2Discard: a clean stop with what was computed (FMI 2 terminated flag -> terminate)."""
-    path = cache.discard_slave()
-    with System([FMUBlock("d", path)]) as s:
-        res = s.run(1.0, 0.1)
-    assert res.stopped["kind"] == "terminate" and res.stopped["t"] == pytest.approx(0.5)
-    np.testing.assert_allclose(res.time, np.arange(6) * 0.1)
-    np.testing.assert_allclose(res.outputs["d.y"], res.time)
-    block = FMUBlock("d", path)
-    with System([block]) as s:
-        s.check()
-        original = block.adapter.instantiate
-
-        def instantiate_without_terminated_flag():
-            original()
-
-            def not_terminated(c, kind, ref):
-                ref._obj.value = 0
-                return 0
-
-            block.adapter._lib.functions["fmi2GetBooleanStatus"] = not_terminated
-
-        monkeypatch.setattr(block.adapter, "instantiate", instantiate_without_terminated_flag)
-        res = s.run(1.0, 0.1)
-    assert res.stopped["kind"] == "discard"
-    assert res.stopped["message"].startswith("d discarded the step at t = 0.5 s")
-    assert res.time[-1] == pytest.approx(0.5) and not res.complete
-
-
-def test_nonfinite_values_raise_divergence():
-    x, u, t, p = ca.SX.sym("x"), ca.SX.sym("u", 0), ca.SX.sym("t"), ca.SX.sym("p", 0)
-    f = ca.Function("blowup", [x, u, t, p], [x, x**2])  # x' = x², x(0) = 1: x = 1/(1 − t)
-    block = NativeBlock("b", f, inputs=[], outputs=["y"], states=["x"], x0=[1.0])
-    with (
-        System([block]) as s,
-        pytest.raises(DivergenceError, match=r"diverged at t = .* s: non-finite value of b:y") as err,
-    ):
-        s.run(3.0, 0.05)
-    assert 0.9 < err.value.t <= 3.0
 
 
 def test_controller_block_declares_its_feedthrough():
@@ -362,61 +284,6 @@ def test_ssd_and_ssp(tmp_path):
     outside = _ssd(tmp_path / "resources", "../../ft.fmu")
     with pytest.raises(FMUInputError, match="leaves the SSP folder"):
         load_system(outside)
-
-
-def _rk4_factor(h: float) -> float:
-    """One classical RK4 step of x' = -x multiplies x by this (closed form)."""
-    return 1 - h + h**2 / 2 - h**3 / 6 + h**4 / 24
-
-
-def _decay_blocks() -> list:
-    """a: x' = -x, y = x (no inputs); b: x' = 1 - x, y = x + u (feedthrough), u = 1 from a signal."""
-    x, t = ca.SX.sym("x"), ca.SX.sym("t")
-    u0, u1, p = ca.SX.sym("u", 0), ca.SX.sym("u"), ca.SX.sym("p", 0)
-    fa = ca.Function("decay", [x, u0, t, p], [x, -x])
-    fb = ca.Function("relax", [x, u1, t, p], [x + u1, u1 - x])
-    return [
-        NativeBlock("a", fa, inputs=[], outputs=["y"], states=["x"], x0=[1.0]),
-        NativeBlock("b", fb, inputs=["u"], outputs=["y"], states=["x"], x0=[0.0]),
-        SignalBlock("one", ["value"], lambda t: np.ones((np.size(t), 1))),
-    ]
-
-
-@pytest.mark.parametrize("order", ["jacobi", "gauss-seidel"])
-def test_the_last_step_is_shortened_to_end_at_the_duration(order):
-    """1 s at 0.3 s: steps 0.3, 0.3, 0.3, 0.1 (not 1.2 s); native RK4 = its closed form to 1e-15."""
-    conns = [("one.value", "b.u")]
-    with System(_decay_blocks(), conns, options=SystemOptions(order=order)) as s:
-        res, whole = s.run(1.0, 0.3), s.run(0.9, 0.3)
-    assert res.time.tolist() == [0.0, 0.3, 0.6, 0.8999999999999999, 1.0] and res.time[-1] == 1.0
-    assert res.meta["step"] == 0.3 and res.meta["last_step"] == pytest.approx(0.1, abs=1e-15)
-    gain = _rk4_factor(0.3) ** 3 * _rk4_factor(res.meta["last_step"])
-    assert res.states["a"][-1, 0] == pytest.approx(gain, abs=1e-15)  # not the fixed-h RK4 step
-    assert res.states["b"][-1, 0] == pytest.approx(1 - gain, abs=1e-15)  # feedthrough block too
-    for name in ("a.y", "b.y"):  # up to 0.9 s: the run whose steps divide its duration, bitwise
-        assert np.array_equal(res.outputs[name][:4], whole.outputs[name])
-
-
-def test_a_cs_fmu_takes_the_shortened_last_step():
-    """Plant CS FMU (internal RK4 at 1 ms) to 1 s at 0.3 s = at 0.1 s to 1e-12, and ends at 1 s."""
-    start = {"plant.v": 0.5, "plant.omega": 0.25, "plant.y": -2.0}
-    runs = []
-    for h in (0.3, 0.1):
-        with System([FMUBlock("plant", cache.plant_fmu(2))], start=start) as s:
-            runs.append(s.run(1.0, h))
-    short, fine = runs
-    assert short.time[-1] == fine.time[-1] == 1.0 and short.time.size == 5
-    for n in _MEAS:
-        assert short.outputs[f"plant.{n}"][-1] == pytest.approx(fine.outputs[f"plant.{n}"][-1], abs=1e-12)
-
-
-def test_stage_coupling_ends_at_the_duration():
-    _, system = _plant_ctrl(3, coupling="stage")
-    with system:
-        res, whole = system.run(0.1, 0.03), system.run(0.09, 0.03)
-    assert res.time[-1] == 0.1 and res.time.size == 5
-    for name, col in whole.outputs.items():
-        assert np.array_equal(res.outputs[name][:4], col), name
 
 
 def _fixed_step_fmu(tmp_path: Path) -> Path:
