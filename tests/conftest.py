@@ -156,6 +156,14 @@ def plant_ctrl_system(fmi=3, coupling="zoh", order="jacobi", reference="line"):
     )
 
 
+def env_without_cache(**extra: str) -> dict[str, str]:
+    """This process's environment without ``NUMBA_CACHE_DIR``/``DMEDA_CACHE_DIR``, plus *extra*
+    (tests/test_core_cache.py, test_planners_numba.py)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "DMEDA_CACHE_DIR")}
+    env.update(extra)
+    return env
+
+
 def fd_jacobian(fun, x0, h=1e-6):
     """Central-difference Jacobian of *fun* (array -> array) at *x0*, step *h*."""
     import numpy as np

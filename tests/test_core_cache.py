@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 from conftest import CACHE_KEY
 from conftest import cache_library as _lib
+from conftest import env_without_cache as _env
 
 from dmeda_ctrl import cache
 from dmeda_ctrl.errors import ConfigError
@@ -254,58 +255,6 @@ def test_import_and_help_touch_no_cache_folder(tmp_path: Path) -> None:
     assert info.returncode == 0, info.stderr
     assert json.loads(info.stdout)["root"] == str(cache._temp_root())
     assert len(info.stderr.splitlines()) == 1 and "warning: the user cache folder" in info.stderr
-
-
-def _env(**extra: str) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "DMEDA_CACHE_DIR")}
-    env.update(extra)
-    return env
-
-
-def test_numba_cache_dir_is_set_by_the_planners_unless_the_user_chose(tmp_path: Path) -> None:
-    pytest.importorskip("numba")
-    code = "import os, dmeda_ctrl.planners.astar; print(os.environ['NUMBA_CACHE_DIR'])"
-    out = subprocess.run(
-        [sys.executable, "-c", code], env=_env(DMEDA_CACHE_DIR=str(tmp_path)), capture_output=True, text=True
-    )
-    assert out.stdout.strip() == str(tmp_path / "numba"), out.stderr
-    out = subprocess.run(
-        [sys.executable, "-c", code],
-        env=_env(DMEDA_CACHE_DIR=str(tmp_path), NUMBA_CACHE_DIR=str(tmp_path / "mine")),
-        capture_output=True,
-        text=True,
-    )
-    assert out.stdout.strip() == str(tmp_path / "mine"), out.stderr
-
-
-def test_numba_writes_its_cache_into_the_cache_root(tmp_path: Path) -> None:
-    """A cached njit kernel (as the planners' are) lands in <root>/numba, not beside its source;
-    it is not the toolbox's, so 'cache clear' leaves it."""
-    pytest.importorskip("numba")
-    src = tmp_path / "src"
-    src.mkdir()
-    (src / "kernel_mod.py").write_text(
-        "from numba import njit\n\n@njit(cache=True)\ndef twice(x):\n    return 2 * x\n"
-    )
-    code = "import dmeda_ctrl.planners.astar, kernel_mod; print(kernel_mod.twice(21))"
-    root = tmp_path / "root"
-    out = subprocess.run(
-        [sys.executable, "-c", code],
-        env=_env(DMEDA_CACHE_DIR=str(root), PYTHONPATH=str(src)),
-        capture_output=True,
-        text=True,
-    )
-    assert out.returncode == 0 and out.stdout.strip() == "42", out.stderr
-    assert list((root / "numba").rglob("*.nbi")), "numba wrote no index file into the cache root"
-    assert not list(src.rglob("*.nbi")), "numba wrote its cache beside the source"
-    cleared = subprocess.run(
-        [sys.executable, "-m", "dmeda_ctrl", "cache", "clear", "--kind", "numba", "--json"],
-        env=_env(DMEDA_CACHE_DIR=str(root)),
-        capture_output=True,
-        text=True,
-    )
-    assert cleared.returncode == 0 and json.loads(cleared.stdout)["files"] == 0, cleared.stderr
-    assert list((root / "numba").rglob("*.nbi"))
 
 
 def test_compile_cache_lives_in_the_root_and_is_capped(root: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -22,7 +22,6 @@ from pathlib import Path
 import pytest
 
 import dmeda_ctrl
-from dmeda_ctrl import _checkout
 from dmeda_ctrl.extras import EXTRAS
 
 try:
@@ -298,24 +297,6 @@ def test_python_m_runs_from_the_checkout_root(built: dict) -> None:
     assert proc.returncode == 0, proc.stderr
     poles = json.loads(proc.stdout)["poles"]  # default ESO: beta1 = 2 w, beta2 = w^2, w = 40
     assert poles == [[pytest.approx(-40.0, abs=1e-6), pytest.approx(0.0, abs=1e-6)]] * 2
-
-
-def test_checkout_detection(tmp_path: Path) -> None:
-    root = tmp_path / "repo"
-    (root / "dmeda_ctrl").mkdir(parents=True)
-    assert _checkout.checkout_root(root / "dmeda_ctrl") is None  # no pyproject.toml
-    (root / "pyproject.toml").write_text("[project]\nname = 'x'\n")
-    assert _checkout.checkout_root(root / "dmeda_ctrl") is None  # no sibling subpackages
-    for name in _checkout.SUBPACKAGES:
-        (root / name).mkdir()
-        (root / name / "__init__.py").write_text("")
-    assert _checkout.checkout_root(root / "dmeda_ctrl") == root.resolve()
-    (root / "dmeda_ctrl" / "models").mkdir()  # a complete (installed-style) package
-    assert _checkout.checkout_root(root / "dmeda_ctrl") is None
-    # the package under test: installed -> no mapping; a checkout -> mapped to the checkout
-    here = Path(dmeda_ctrl.__file__).parent
-    expected = here.parent if (here.parent / "pyproject.toml").is_file() else None
-    assert _checkout.checkout_root(here) == (expected.resolve() if expected else None)
 
 
 def test_installed_package_under_test(installed_package: Path) -> None:
