@@ -1,4 +1,5 @@
-"""The robot's sweep recipe (analysis/robot_sweep.py, LoopSpec): a reference file's window, the sampled robot at --period."""
+"""The robot's sweep recipe (analysis/robot_sweep.py, LoopSpec): a reference file's window, the
+sampled robot at --period."""
 
 from __future__ import annotations
 

@@ -1,5 +1,7 @@
-"""Robustness study: distributions by name, reproducible designs, identical results across
-executors (serial, thread, process, dask LocalCluster), bounded memory, worst-case search."""
+"""Robustness study (analysis/robustness.py): bounded memory over a 1000-run sweep, the
+worst-case search, the split modules' names re-exported.  The designs, tasks, result, report
+and the robot's recipe are tested in test_analysis_robustness_design.py, _tasks, _result,
+_report and test_analysis_robot_sweep.py."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Robustness designs (analysis/robustness_design.py): distributions parsed against the loop's parameters and physical bounds, the sampled designs (LHS, Sobol, random)."""
+"""Robustness designs (analysis/robustness_design.py): distributions parsed against the loop's
+parameters and physical bounds, the sampled designs (LHS, Sobol, random)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,6 @@
-"""A robustness study's tasks (analysis/robustness_tasks.py): identical results across executors (serial, thread, process, dask LocalCluster), pools capped at the tasks and the worker limit, a failed task stopping the others."""
+"""A robustness study's tasks (analysis/robustness_tasks.py): identical results across executors
+(serial, thread, process, dask LocalCluster), pools capped at the tasks and the worker limit, a
+failed task stopping the others."""
 
 from __future__ import annotations
 

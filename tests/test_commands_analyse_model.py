@@ -1,4 +1,5 @@
-"""``dmeda analyse loop|observer --model`` of a user model (commands/analyse_model.py): its margins, uncontrolled states, trim and configuration file, observer and bandwidth sweep."""
+"""``dmeda analyse loop|observer --model`` of a user model (commands/analyse_model.py): its
+margins, uncontrolled states, trim and configuration file, observer and bandwidth sweep."""
 
 from __future__ import annotations
 

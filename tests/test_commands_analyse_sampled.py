@@ -1,4 +1,5 @@
-"""``dmeda analyse loop --period`` and ``dmeda analyse sampling`` (commands/analyse_sampled.py): the sampled margins, the period sweep and its figure, bad input."""
+"""``dmeda analyse loop --period`` and ``dmeda analyse sampling`` (commands/analyse_sampled.py):
+the sampled margins, the period sweep and its figure, bad input."""
 
 from __future__ import annotations
 

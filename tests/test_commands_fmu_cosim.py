@@ -1,4 +1,5 @@
-"""``dmeda fmu cosim FILE.fmu --compare`` and ``--period`` (commands/fmu_cosim.py): the native counterpart of a co-simulation, the discrete controller of track --period, its refusals."""
+"""``dmeda fmu cosim FILE.fmu --compare`` and ``--period`` (commands/fmu_cosim.py): the native
+counterpart of a co-simulation, the discrete controller of track --period, its refusals."""
 
 from __future__ import annotations
 

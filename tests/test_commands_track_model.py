@@ -1,4 +1,5 @@
-"""``dmeda track --model`` (commands/track_model.py): a loop's step response with a set-point and a disturbance, its CSV and plot, divergence, bad input, --period."""
+"""``dmeda track --model`` (commands/track_model.py): a loop's step response with a set-point and
+a disturbance, its CSV and plot, divergence, bad input, --period."""
 
 from __future__ import annotations
 

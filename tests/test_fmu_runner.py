@@ -1,4 +1,5 @@
-"""Running a system (dmeda_ctrl/fmu/runner.py): the same run twice, clean stops (discard, terminate), divergence, the last step shortened to end at the duration."""
+"""Running a system (dmeda_ctrl/fmu/runner.py): the same run twice, clean stops (discard,
+terminate), divergence, the last step shortened to end at the duration."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The stage coupling (dmeda_ctrl/fmu/stage.py): monolithic RK4 over the FMU's and the native blocks' states, ending at the duration."""
+"""The stage coupling (dmeda_ctrl/fmu/stage.py): monolithic RK4 over the FMU's and the native
+blocks' states, ending at the duration."""
 
 from __future__ import annotations
 

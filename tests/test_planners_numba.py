@@ -1,4 +1,5 @@
-"""numba for the planners (planners/_numba.py): importing it points numba's on-disk cache at the toolbox's cache root unless the user chose a folder; the planners' kernels are cached there."""
+"""numba for the planners (planners/_numba.py): importing it points numba's on-disk cache at the
+toolbox's cache root unless the user chose a folder; the planners' kernels are cached there."""
 
 from __future__ import annotations
 
