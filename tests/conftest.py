@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import matplotlib
@@ -40,6 +41,8 @@ def _benchmarks_dir() -> Path | None:
 
 SHARED_BENCHMARKS = _benchmarks_dir()
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
+#: the robustness tests' three distributions (tests/test_analysis_robustness*.py)
+ROBUSTNESS_SPECS = ["mass=normal(20,2)", "friction_theta=uniform(1.5,2.5)", "disturbance_x=scale(0.8,1.2)"]
 
 
 def _register_fixture_module(name: str, path: Path) -> None:
@@ -92,6 +95,73 @@ def run_cli(*args: str, check: bool = False, timeout: float = 600) -> subprocess
     if check and proc.returncode != 0:
         raise AssertionError(f"dmeda {' '.join(args)} failed ({proc.returncode}):\n{proc.stderr}")
     return proc
+
+
+def analyse_json(capsys, *args):
+    """``dmeda analyse ARGS --json`` in-process: exit 0 and exactly one line (the JSON) on stdout
+    (tests/test_commands_analyse*.py)."""
+    from dmeda_ctrl.cli import main
+
+    assert main(["analyse", *args, "--json"]) == 0
+    out, _err = capsys.readouterr()
+    assert out.count("\n") == 1
+    return out
+
+
+#: 24 hex digits, as models.compiled names its libraries (tests/test_core_cache.py)
+CACHE_KEY = "0123456789abcdef01234567"
+
+
+@pytest.fixture
+def cache_root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A private cache root (``DMEDA_CACHE_DIR``)."""
+    folder = tmp_path / "cache-root"
+    monkeypatch.setenv("DMEDA_CACHE_DIR", str(folder))
+    monkeypatch.delenv("DMEDA_CACHE_MAX_BYTES", raising=False)
+    return folder
+
+
+def cache_library(folder: Path, name: str, size: int, age: float) -> Path:
+    """A fake compiled library of *size* bytes last used *age* seconds ago."""
+    path = folder / f"{name}_{CACHE_KEY}.so"
+    path.write_bytes(b"\0" * size)
+    t = time.time() - age
+    os.utime(path, (t, t))
+    return path
+
+
+#: the robot plant FMU's measured outputs (tests/test_fmu_system.py, test_fmu_stage.py, test_fmu_runner.py)
+PLANT_MEAS = ("x", "y", "theta", "v", "omega")
+
+
+def plant_ctrl_system(fmi=3, coupling="zoh", order="jacobi", reference="line"):
+    """``(loop, System)``: the robot plant FMU (FMI *fmi*) and the native controller of *loop*."""
+    import dmeda_fmu_test_cache as cache  # registered above
+
+    from dmeda_ctrl.fmu.blocks import FMUBlock
+    from dmeda_ctrl.fmu.master import controller_block
+    from dmeda_ctrl.fmu.system import System, SystemOptions
+
+    loop = cache.closed_loop(reference)
+    plant = FMUBlock("plant", cache.plant_fmu(fmi))
+    ctrl = controller_block(loop, "ctrl")
+    conns = [(f"plant.{n}", f"ctrl.{n}") for n in PLANT_MEAS] + [
+        ("ctrl.tau_r", "plant.tau_r"),
+        ("ctrl.tau_l", "plant.tau_l"),
+    ]
+    x0 = loop.x0()
+    start = {f"plant.{n}": float(v) for n, v in zip(PLANT_MEAS, x0[:5])}
+    return loop, System(
+        [plant, ctrl], conns, start=start, options=SystemOptions(coupling=coupling, order=order)
+    )
+
+
+def env_without_cache(**extra: str) -> dict[str, str]:
+    """This process's environment without ``NUMBA_CACHE_DIR``/``DMEDA_CACHE_DIR``, plus *extra*
+    (tests/test_core_cache.py, test_planners_numba.py)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "DMEDA_CACHE_DIR")}
+    env.update(extra)
+    return env
 
 
 def fd_jacobian(fun, x0, h=1e-6):
