@@ -1,4 +1,4 @@
-"""``dmeda fmu cosim --system``: the result file (.csv/.npz/.mat), ``--plot`` and ``--out``."""
+"""dmeda_ctrl.commands.fmu_system (``dmeda fmu cosim --system``): the result file (.csv/.npz/.mat), ``--plot`` and ``--out``."""
 
 from __future__ import annotations
 
