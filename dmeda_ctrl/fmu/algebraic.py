@@ -36,7 +36,7 @@ from dmeda_ctrl.errors import AlgebraicLoopError
 
 from .blocks import Block
 
-__all__ = ["AlgebraicLoop", "LoopSolver", "find_algebraic_loop", "find_loops", "unit_order"]
+__all__ = ["AlgebraicLoop", "LoopSolver", "find_algebraic_loop", "find_loops", "unit_names", "unit_order"]
 
 #: Condition number beyond which a loop's Jacobian is treated as singular.
 SINGULAR_CONDITION = 1e12
@@ -253,6 +253,22 @@ def find_loops(blocks: Sequence[Block], connections: Sequence[Any]) -> list[Alge
     return loops
 
 
+def unit_names(unit: Block | AlgebraicLoop) -> tuple[str, ...]:
+    """The instances of a unit of :func:`unit_order`: a loop's blocks, or the block itself.
+
+    Parameters
+    ----------
+    unit : Block or AlgebraicLoop
+        A unit of the evaluation order.
+
+    Returns
+    -------
+    tuple of str
+        Instance names.
+    """
+    return unit.blocks if isinstance(unit, AlgebraicLoop) else (unit.name,)
+
+
 def unit_order(
     blocks: Sequence[Block], connections: Sequence[Any], loops: Sequence[AlgebraicLoop]
 ) -> tuple[list[Block | AlgebraicLoop], int]:
@@ -283,11 +299,7 @@ def unit_order(
         for n in lp.blocks:
             owner[n] = lp
     units: list[Block | AlgebraicLoop] = list({id(u): u for u in owner.values()}.values())
-
-    def members(u: Block | AlgebraicLoop) -> tuple[str, ...]:
-        return u.blocks if isinstance(u, AlgebraicLoop) else (u.name,)
-
-    wants = {id(u): {id(owner[s]) for n in members(u) for s in needs[n]} - {id(u)} for u in units}
+    wants = {id(u): {id(owner[s]) for n in unit_names(u) for s in needs[n]} - {id(u)} for u in units}
     order: list[Block | AlgebraicLoop] = []
     done: set[int] = set()
     while len(order) < len(units):

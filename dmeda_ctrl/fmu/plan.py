@@ -17,7 +17,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from .algebraic import AlgebraicLoop, LoopSolver, find_loops, unit_order
+from .algebraic import AlgebraicLoop, LoopSolver, find_loops, unit_names, unit_order
 from .blocks import Block, _noop2
 from .loopjac import chain_jacobian
 from .native import NativeBlock, SignalBlock
@@ -60,28 +60,8 @@ def feedthrough_order(blocks: Sequence[Block], connections: Sequence[Any]) -> tu
         ``(ordered feedthrough blocks, passes)``; more than one pass only when the blocks
         depend on each other through outputs without feedthrough (no algebraic loop).
     """
-    ft = [b for b in blocks if b.feedthrough]
-    names = {b.name for b in ft}
-    needs: dict[str, set[str]] = {b.name: set() for b in ft}
-    by_name = {b.name: b for b in blocks}
-    for c in connections:
-        si, sv = c.source.split(".", 1)
-        ti, tv = c.target.split(".", 1)
-        if ti in names and si in names and si != ti:
-            tb = by_name[ti]
-            if any(tv in tb.depends(o) for o in tb.outputs):
-                needs[ti].add(si)
-    order: list[Block] = []
-    done: set[str] = set()
-    while len(order) < len(ft):
-        ready = [b for b in ft if b.name not in done and needs[b.name] <= done]
-        if not ready:  # mutual dependence without a loop at variable level: iterate passes
-            rest = [b for b in ft if b.name not in done]
-            return order + rest, len(rest)
-        for b in ready:
-            order.append(b)
-            done.add(b.name)
-    return order, 1
+    units, passes = unit_order(blocks, connections, ())  # without loops every unit is a block
+    return [u for u in units if isinstance(u, Block)], passes
 
 
 class RunPlan:
@@ -146,7 +126,7 @@ class RunPlan:
         if self.loops:
             self.units, self.passes = unit_order(self.blocks, conns, self.loops)
             by_name = self.system.blocks
-            ft = [by_name[n] for u in self.units for n in _unit_names(u)]
+            ft = [by_name[n] for u in self.units for n in unit_names(u)]
         else:
             ft, self.passes = feedthrough_order(self.blocks, conns)
             self.units = list(ft)
@@ -161,7 +141,7 @@ class RunPlan:
         but the block still steps with it: after every unit is evaluated it is copied and
         sent again (a native block re-evaluated). Inside a loop its own final pass does it.
         """
-        unit_of = {n: i for i, u in enumerate(self.units) for n in _unit_names(u)}
+        unit_of = {n: i for i, u in enumerate(self.units) for n in unit_names(u)}
         out = []
         for b in self.ft_blocks:
             conns = []
@@ -277,10 +257,6 @@ class RunPlan:
                 if view.size:
                     recs.append((key, view, np.empty((self.n + 1, view.size), dtype=view.dtype)))
         return recs
-
-
-def _unit_names(unit: Block | AlgebraicLoop) -> tuple[str, ...]:
-    return unit.blocks if isinstance(unit, AlgebraicLoop) else (unit.name,)
 
 
 def _copy(d_arr: np.ndarray, d_sl: slice, s_arr: np.ndarray, s_sl: slice) -> Callable[[int], None]:
