@@ -13,7 +13,7 @@ import pytest
 from dmeda_ctrl.errors import FMUInputError, LimitError
 from dmeda_ctrl.fmu.blocks import FMUBlock
 from dmeda_ctrl.fmu.native import NativeBlock
-from dmeda_ctrl.fmu.parallel import waves
+from dmeda_ctrl.fmu.parallel import thread_control, waves
 from dmeda_ctrl.fmu.system import System, SystemOptions
 
 
@@ -133,3 +133,15 @@ def test_thread_counts_are_checked():
         SystemOptions(threads=65)
     with pytest.raises(FMUInputError, match="coupling 'stage' integrates them as one system"):
         SystemOptions(threads=2, coupling="stage")
+
+
+def test_thread_control_times_one_and_two_threads_of_hashing(monkeypatch):
+    """The benchmarks' second-core control: four hashes of the data, two wall times."""
+    import hashlib
+
+    seen = []
+    real = hashlib.sha256
+    monkeypatch.setattr(hashlib, "sha256", lambda data: seen.append(len(data)) or real(data))
+    one, two = thread_control(bytes(1 << 16))
+    assert seen == [1 << 16] * 4  # twice on one thread, then once on each of two
+    assert one > 0 and two > 0 and np.isfinite([one, two]).all()

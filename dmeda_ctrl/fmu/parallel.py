@@ -21,13 +21,16 @@ separate instances).
 
 from __future__ import annotations
 
+import hashlib
+import threading
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from .adapter import FMUStop
 
-__all__ = ["ParallelStepper", "waves"]
+__all__ = ["ParallelStepper", "waves", "thread_control"]
 
 Advance = Callable[[int, float, float], None]
 Pull = Callable[[int, float], None]
@@ -217,3 +220,36 @@ def sources_of(connections: Sequence[Any]) -> dict[str, set[str]]:
     for c in connections:
         out.setdefault(c.target.split(".", 1)[0], set()).add(c.source.split(".", 1)[0])
     return out
+
+
+def thread_control(data: bytes) -> tuple[float, float]:
+    """Wall time of hashing *data* twice on one thread, and once on each of two threads.
+
+    ``hashlib`` releases the GIL, so the ratio is the machine's share of a second core at
+    that moment (about 2 when one is free, about 1 when other work holds it): the control
+    of the benchmarks of :mod:`.threadbench` and :mod:`.peers`.
+
+    Parameters
+    ----------
+    data : bytes
+        What is hashed.
+
+    Returns
+    -------
+    tuple of float
+        Wall seconds on one thread, on two threads.
+    """
+
+    def work() -> None:
+        hashlib.sha256(data).digest()
+
+    began = time.perf_counter()
+    work()
+    work()
+    one = time.perf_counter() - began
+    began = time.perf_counter()
+    other = threading.Thread(target=work)
+    other.start()
+    work()
+    other.join()
+    return one, time.perf_counter() - began

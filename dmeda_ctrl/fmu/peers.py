@@ -32,11 +32,9 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import hashlib
 import math
 import os
 import sys
-import threading
 import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
@@ -47,6 +45,7 @@ import numpy as np
 
 from .blocks import FMUBlock
 from .csvwrite import formatter_status
+from .parallel import thread_control
 from .system import System, SystemOptions
 
 __all__ = [
@@ -571,39 +570,6 @@ def peer_benchmark(
     out["load_average_after"] = _load()
     out["cpu_count"] = os.cpu_count()
     return out
-
-
-def thread_control(data: bytes) -> tuple[float, float]:
-    """Wall time of hashing *data* twice on one thread, and once on each of two threads.
-
-    ``hashlib`` releases the GIL, so the ratio is the machine's share of a second core at
-    that moment (about 2 when one is free, about 1 when other work holds it).  The same
-    control as :mod:`.threadbench`'s (a module of the same layer, which this one may not import).
-
-    Parameters
-    ----------
-    data : bytes
-        What is hashed.
-
-    Returns
-    -------
-    tuple of float
-        Wall seconds on one thread, on two threads.
-    """
-
-    def work() -> None:
-        hashlib.sha256(data).digest()
-
-    began = time.perf_counter()
-    work()
-    work()
-    one = time.perf_counter() - began
-    began = time.perf_counter()
-    other = threading.Thread(target=work)
-    other.start()
-    work()
-    other.join()
-    return one, time.perf_counter() - began
 
 
 #: Control speed-up of two threads over one from which a second core counts as free.

@@ -15,10 +15,7 @@ busy it is near 1, and so is any speed-up of the FMUs.
 
 from __future__ import annotations
 
-import hashlib
 import os
-import threading
-import time
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +26,7 @@ from dmeda_ctrl.errors import BenchmarkError
 
 from .blocks import FMUBlock
 from .export import export_model
+from .parallel import thread_control
 from .system import System, SystemOptions
 
 __all__ = ["oscillator_fmu", "thread_benchmark"]
@@ -72,24 +70,6 @@ def _ring(path: Path, n: int, threads: int) -> System:
     params = {f"o{i}.mu": 0.5 + 0.25 * i for i in range(n)}
     start = {f"o{i}.x": 1.0 + 0.1 * i for i in range(n)}
     return System(blocks, conns, params, start, options=SystemOptions(threads=threads))
-
-
-def _control(data: bytes) -> tuple[float, float]:
-    """Wall time of hashing *data* twice on one thread, and once on each of two threads."""
-
-    def work() -> None:
-        hashlib.sha256(data).digest()
-
-    began = time.perf_counter()
-    work()
-    work()
-    one = time.perf_counter() - began
-    began = time.perf_counter()
-    other = threading.Thread(target=work)
-    other.start()
-    work()
-    other.join()
-    return one, time.perf_counter() - began
 
 
 def thread_benchmark(
@@ -141,7 +121,7 @@ def thread_benchmark(
     control: list[tuple[float, float]] = []
     data = bytes(8 * 2**20)
     for _ in range(int(rounds)):
-        control.append(_control(data))
+        control.append(thread_control(data))
         for n_threads in walls:
             with _ring(path, int(fmus), n_threads) as system:
                 res = system.run(duration, step)
