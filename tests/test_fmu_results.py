@@ -362,3 +362,15 @@ def test_columns_that_are_not_views_of_the_records_are_written_after_the_run(tmp
     assert res.meta["csv"] == {"path": str(tmp_path / "after.csv"), "written": True, "streamed": False}
     assert (tmp_path / "after.csv").read_bytes() == csv_bytes(res.columns())
     assert res.time.size == 301 and np.ptp(res.outputs["vdp.x0"]) > 0.05  # x0: 2 -> 1.933
+
+
+def test_suffix_format_chooses_by_the_suffix_in_any_case_and_names_the_valid_ones():
+    from dmeda_ctrl.errors import FMUInputError
+    from dmeda_ctrl.fmu.results import suffix_format
+
+    formats = {".a": "alpha", ".b": "beta"}
+    assert suffix_format("run.B", formats, "thing", "--out") == "beta"
+    with pytest.raises(
+        FMUInputError, match=r"^--out run\.c: unknown thing format '\.c'; the suffix chooses it: \.a, \.b$"
+    ):
+        suffix_format("run.c", formats, "thing", "--out")

@@ -25,12 +25,11 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from dmeda_ctrl.errors import FMUInputError
 from dmeda_ctrl.io import atomic_write_bytes, atomic_write_text, dumps_json
 from dmeda_ctrl.models.plots import save_figure
 
 from .blocks import FMUBlock
-from .results import SystemResult, require_finite_columns, write_columns
+from .results import SystemResult, require_finite_columns, suffix_format, write_columns
 
 __all__ = [
     "PLOT_FORMATS",
@@ -67,13 +66,7 @@ def plot_format(path: str | os.PathLike[str], option: str = "--plot") -> str:
     FMUInputError
         Any other suffix (the message names the valid ones).
     """
-    suffix = Path(path).suffix.lower()
-    if suffix not in PLOT_FORMATS:
-        raise FMUInputError(
-            f"{option} {os.fspath(path)}: unknown figure format {suffix or '(no suffix)'!r}; "
-            f"the suffix chooses it: {', '.join(PLOT_FORMATS)}"
-        )
-    return PLOT_FORMATS[suffix]
+    return suffix_format(path, PLOT_FORMATS, "figure", option)
 
 
 def _unit(v: Any) -> str:

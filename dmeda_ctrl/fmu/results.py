@@ -33,6 +33,7 @@ __all__ = [
     "csv_text",
     "write_columns",
     "result_format",
+    "suffix_format",
     "require_finite_columns",
     "RESULT_FORMATS",
 ]
@@ -162,13 +163,40 @@ def result_format(path: str | os.PathLike[str], option: str = "--csv") -> str:
     FMUInputError
         Any other suffix (the message names the valid ones).
     """
+    return suffix_format(path, RESULT_FORMATS, "result", option)
+
+
+def suffix_format(path: str | os.PathLike[str], formats: Mapping[str, str], kind: str, option: str) -> str:
+    """The format *path*'s suffix (any case) chooses among *formats*, or a typed refusal.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    formats : mapping
+        Lower-case suffix (``".csv"``) -> format name.
+    kind : str
+        What the file is (``"result"``, ``"figure"``), for the message.
+    option : str
+        The option that named it, for the message.
+
+    Returns
+    -------
+    str
+        ``formats[suffix]``.
+
+    Raises
+    ------
+    FMUInputError
+        A suffix not in *formats* (the message names the valid ones).
+    """
     suffix = Path(path).suffix.lower()
-    if suffix not in RESULT_FORMATS:
+    if suffix not in formats:
         raise FMUInputError(
-            f"{option} {os.fspath(path)}: unknown result format {suffix or '(no suffix)'!r}; "
-            f"the suffix chooses it: {', '.join(RESULT_FORMATS)}"
+            f"{option} {os.fspath(path)}: unknown {kind} format {suffix or '(no suffix)'!r}; "
+            f"the suffix chooses it: {', '.join(formats)}"
         )
-    return RESULT_FORMATS[suffix]
+    return formats[suffix]
 
 
 def csv_text(columns: Mapping[str, Any]) -> str:
