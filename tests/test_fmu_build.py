@@ -471,3 +471,17 @@ def test_a_failed_link_names_the_linker_s_own_message(tmp_path):
     assert build._first_error("collect2: error: ld returned 1 exit status") == (
         "collect2: error: ld returned 1 exit status"
     )
+
+
+def test_helper_library_compiles_with_its_headers_or_says_why_not(monkeypatch, tmp_path):
+    """The C helpers of the co-simulation side (the compiled loop, the CSV formatter)."""
+    header = {"csvfmt_pow10.h": "static const int CP_E[1] = {0};\n#error from the header\n"}
+    said = build.helper_library("csvfmt.c", "the formatter", header)  # the header is included
+    assert isinstance(said, str) and said.startswith("compiling the formatter failed:") and "header" in said
+    lib = build.helper_library("cloop.c", "the loop")
+    if isinstance(lib, str):
+        pytest.fail(lib)
+    assert hasattr(lib, "dmeda_cloop_run")
+    monkeypatch.setenv("PATH", str(tmp_path))  # an empty folder: no compiler
+    monkeypatch.delenv("CC", raising=False)
+    assert build.helper_library("cloop.c", "the loop").startswith("no C compiler (no C compiler found")

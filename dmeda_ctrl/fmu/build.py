@@ -12,11 +12,14 @@ headers shipped with FMPy.  The archive is written atomically and checked with
 
 from __future__ import annotations
 
+import atexit
+import ctypes
 import os
 import shutil
 import subprocess
 import tempfile
 import zipfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -49,6 +52,7 @@ __all__ = [
     "interface_of",
     "generate_sources",
     "compile_library",
+    "helper_library",
     "validate_file",
     "DEFAULT_FIXED_STEP",
 ]
@@ -397,6 +401,50 @@ def compile_library(main: Path, output: Path) -> Path:
         reason = said or f"it printed nothing (CC={cc}); set CC to a working C compiler"
         raise FMUError(f"C compiler {Path(cc).name} failed (exit {proc.returncode}): {reason}")
     return output
+
+
+def helper_library(source: str, what: str, headers: Mapping[str, str] | None = None) -> Any:
+    """A C helper of the co-simulation side (``c/<source>``), compiled into a temporary folder.
+
+    The folder is removed when the process exits.  Any failure is returned as its reason,
+    for the caller's Python fallback (the stepping loop of :mod:`.cloop`, the CSV formatter
+    of :mod:`.csvwrite`); the caller caches the result (once per process).
+
+    Parameters
+    ----------
+    source : str
+        File name in the package's ``c/`` folder.
+    what : str
+        What it is, for the reason (``"the loop"``).
+    headers : mapping, optional
+        File name -> text of generated headers written beside the library (and on its
+        include path).
+
+    Returns
+    -------
+    ctypes.CDLL or str
+        The loaded library, or why it is unavailable (no C compiler, the compiler could not
+        be run, its first 200 characters of errors).
+    """
+    try:
+        cc = find_compiler()
+    except Exception as exc:  # noqa: BLE001 - any missing compiler: the caller's Python fallback runs
+        return f"no C compiler ({exc})"
+    stem = Path(source).stem
+    folder = Path(tempfile.mkdtemp(prefix=f"dmeda_{stem}_"))
+    atexit.register(shutil.rmtree, folder, True)
+    for name, text in (headers or {}).items():
+        (folder / name).write_text(text)
+    include = ["-I", str(folder)] if headers else []
+    out = folder / f"{stem}.so"
+    cmd = [cc, "-shared", "-fPIC", "-O2", *include, str(_C_DIR / source), "-o", str(out)]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"the C compiler could not be run ({exc})"
+    if proc.returncode != 0:
+        return f"compiling {what} failed: {proc.stderr.strip()[:200]}"
+    return ctypes.CDLL(str(out))
 
 
 def _first_error(stderr: str) -> str:

@@ -13,14 +13,9 @@ compiler (or with ``DMEDA_FMU_COMPILED_LOOP=0``) the runner keeps its Python loo
 
 from __future__ import annotations
 
-import atexit
 import ctypes
 import functools
 import os
-import shutil
-import subprocess
-import tempfile
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -50,23 +45,11 @@ class _Op(ctypes.Structure):
 @functools.cache
 def _library() -> Any:
     """The compiled loop (once per process), or the reason it is unavailable (a str)."""
-    from .build import find_compiler
+    from .build import helper_library
 
-    try:
-        cc = find_compiler()
-    except Exception as exc:  # noqa: BLE001 - any missing compiler: the Python loop runs
-        return f"no C compiler ({exc})"
-    folder = Path(tempfile.mkdtemp(prefix="dmeda_cloop_"))
-    atexit.register(shutil.rmtree, folder, True)
-    src, out = Path(__file__).with_name("c") / "cloop.c", folder / "cloop.so"
-    cmd = [cc, "-shared", "-fPIC", "-O2", str(src), "-o", str(out)]
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        return f"the C compiler could not be run ({exc})"
-    if proc.returncode != 0:
-        return f"compiling the loop failed: {proc.stderr.strip()[:200]}"
-    lib = ctypes.CDLL(str(out))
+    lib = helper_library("cloop.c", "the loop")
+    if isinstance(lib, str):
+        return lib
     fn = lib.dmeda_cloop_run
     p_op = ctypes.POINTER(_Op)
     fn.argtypes = [p_op, ctypes.c_int, p_op, ctypes.c_int, p_op, ctypes.c_int, ctypes.c_double]

@@ -20,18 +20,13 @@ fallback, slower (measured by ``dmeda bench fmu``, ``csv_fraction_of_stepping``)
 from __future__ import annotations
 
 import _thread
-import atexit
 import contextlib
 import ctypes
 import functools
 import os
-import shutil
-import subprocess
-import tempfile
 import threading
 import time
 from collections.abc import Iterator, Mapping
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -101,24 +96,12 @@ def _library() -> Any:
     """The compiled formatter (once per process), or why it is unavailable (a str)."""
     if os.environ.get("DMEDA_FMU_COMPILED_CSV", "1") == "0":
         return "DMEDA_FMU_COMPILED_CSV=0"
-    from .build import find_compiler
+    from .build import helper_library
 
-    try:
-        cc = find_compiler()
-    except Exception as exc:  # noqa: BLE001 - any missing compiler: the Python fallback writes
-        return f"no C compiler ({exc})"
-    folder = Path(tempfile.mkdtemp(prefix="dmeda_csvfmt_"))
-    atexit.register(shutil.rmtree, folder, True)
-    (folder / "csvfmt_pow10.h").write_text(_header())
-    src, out = Path(__file__).with_name("c") / "csvfmt.c", folder / "csvfmt.so"
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-I", str(folder), str(src), "-o", str(out)]
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        return f"the C compiler could not be run ({exc})"
-    if proc.returncode != 0:
-        return f"compiling the CSV formatter failed: {proc.stderr.strip()[:200]}"
-    fn = ctypes.CDLL(str(out)).dmeda_csv_rows
+    lib = helper_library("csvfmt.c", "the CSV formatter", {"csvfmt_pow10.h": _header()})
+    if isinstance(lib, str):
+        return lib
+    fn = lib.dmeda_csv_rows
     fn.argtypes = [ctypes.c_int, ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
     fn.argtypes += [ctypes.c_void_p, ctypes.POINTER(ctypes.c_long)]
     fn.restype = ctypes.c_long
