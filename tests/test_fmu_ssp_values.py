@@ -14,6 +14,7 @@ from dmeda_ctrl.fmu.ssp_values import (
     binding_values,
     child,
     children,
+    factor_offset,
     local,
     parse_xml,
     resolve_source,
@@ -114,3 +115,11 @@ def test_parse_xml_refuses_doctypes_and_names_bad_xml(tmp_path):
     assert local(root.tag) == "System" and local("plain") == "plain"
     assert local(child(root, "Connections").tag) == "Connections" and child(root, "Units") is None
     assert [local(e.tag) for e in children(root, "Elements")] == ["Elements"]
+
+
+def test_factor_offset_defaults_to_the_identity_and_refuses_non_finite_numbers():
+    assert factor_offset(ET.Element("LinearTransformation"), "t") == (1.0, 0.0)
+    assert factor_offset(ET.Element("LinearTransformation", factor="2.5", offset="-1"), "t") == (2.5, -1.0)
+    for bad in ({"factor": "inf"}, {"offset": "nan"}, {"factor": "two"}):
+        with pytest.raises(FMUInputError, match=r"^here: factor and offset must be finite numbers, got "):
+            factor_offset(ET.Element("LinearTransformation", bad), "here: factor and offset")

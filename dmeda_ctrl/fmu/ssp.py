@@ -60,7 +60,7 @@ from dmeda_ctrl.io import fmu_temp_prefix
 from .reader import _DECODE_ERRORS, check_archive_sizes, check_members
 from .ssp_export import MASTER_ANNOTATION
 from .ssp_units import read_unit_definitions
-from .ssp_values import binding_values, child, children, local, parse_xml, resolve_source
+from .ssp_values import binding_values, child, children, factor_offset, local, parse_xml, resolve_source
 from .systemspec import SystemSpec
 
 __all__ = ["read_ssp", "read_ssd", "SEPARATOR"]
@@ -200,23 +200,12 @@ def _connections(tree: _Tree, system: ET.Element, path: tuple[str, ...]) -> None
         end = _endpoint(tree, path, *b, what)
         linear = child(c, "LinearTransformation")
         if linear is not None:
-            tree.transforms[(start, end)] = _linear(linear, f"{tree.where}: {what}")
+            tree.transforms[(start, end)] = factor_offset(
+                linear, f"{tree.where}: {what}: ssc:LinearTransformation factor and offset"
+            )
         if start not in tree.edges:
             tree.starts.append(start)
         tree.edges.setdefault(start, []).append(end)
-
-
-def _linear(el: ET.Element, what: str) -> _Linear:
-    try:
-        factor, offset = float(el.get("factor", "1")), float(el.get("offset", "0"))
-    except ValueError:
-        factor = offset = math.nan
-    if not (math.isfinite(factor) and math.isfinite(offset)):
-        raise FMUInputError(
-            f"{what}: ssc:LinearTransformation factor and offset must be finite numbers, got "
-            f"{el.get('factor')!r} and {el.get('offset')!r}"
-        )
-    return factor, offset
 
 
 def _then(first: _Linear | None, second: _Linear | None) -> _Linear | None:

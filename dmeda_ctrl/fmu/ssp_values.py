@@ -16,7 +16,16 @@ from typing import Any
 from dmeda_ctrl.errors import FMUInputError
 from dmeda_ctrl.io import read_bytes_file
 
-__all__ = ["NAMESPACES", "binding_values", "child", "children", "local", "parse_xml", "resolve_source"]
+__all__ = [
+    "NAMESPACES",
+    "binding_values",
+    "child",
+    "children",
+    "factor_offset",
+    "local",
+    "parse_xml",
+    "resolve_source",
+]
 
 #: Prefix -> namespace URI of the SSP 1.0 files.
 NAMESPACES = {
@@ -178,6 +187,37 @@ def binding_values(holder: ET.Element | None, base: Path, what: str, where: str)
 _Entry = tuple[str, float | None, float]
 
 
+def factor_offset(el: ET.Element, what: str) -> tuple[float, float]:
+    """The ``factor`` (default 1) and ``offset`` (default 0) of a linear transformation.
+
+    Parameters
+    ----------
+    el : Element
+        An ``ssc:LinearTransformation``.
+    what : str
+        What they are, for the message (``"...: factor and offset"``).
+
+    Returns
+    -------
+    tuple of float
+        ``(factor, offset)``, both finite.
+
+    Raises
+    ------
+    FMUInputError
+        Either is not a finite number.
+    """
+    try:
+        factor, offset = float(el.get("factor", "1")), float(el.get("offset", "0"))
+    except ValueError:
+        factor = offset = math.nan
+    if not (math.isfinite(factor) and math.isfinite(offset)):
+        raise FMUInputError(
+            f"{what} must be finite numbers, got {el.get('factor')!r} and {el.get('offset')!r}"
+        )
+    return factor, offset
+
+
 def _mapping(el: ET.Element, base: Path, where: str) -> dict[str, list[_Entry]]:
     """The entries of an ``ssd:ParameterMapping`` (inline ``ssm:ParameterMapping`` or ``.ssm``)."""
     source = el.get("source")
@@ -201,15 +241,7 @@ def _mapping(el: ET.Element, base: Path, where: str) -> dict[str, list[_Entry]]:
                 continue
             if kind != "LinearTransformation":
                 raise FMUInputError(f"{where}: mapping of {src}: {kind} is not supported")
-            try:
-                factor, offset = float(t.get("factor", "1")), float(t.get("offset", "0"))
-            except ValueError:
-                factor = offset = math.nan
-            if not (math.isfinite(factor) and math.isfinite(offset)):
-                raise FMUInputError(
-                    f"{where}: mapping of {src}: factor and offset must be finite numbers, "
-                    f"got {t.get('factor')!r} and {t.get('offset')!r}"
-                )
+            factor, offset = factor_offset(t, f"{where}: mapping of {src}: factor and offset")
         out.setdefault(src, []).append((dst, factor, offset))  # one source may feed several targets
     return out
 
