@@ -88,3 +88,34 @@ def test_fmi3_fmus_chain_their_directional_derivatives():
         ya = _PA["c"] + _PA["k"] * 0.7 + _PA["q"] * np.sin(0.7)
         exact = (_PB["k"] + _PB["q"] * np.cos(ya)) * (_PA["k"] + _PA["q"] * np.cos(0.7)) - 1.0
         np.testing.assert_allclose(solver.jacobian(0, 0.0, x0, r), [[exact]], rtol=0, atol=1e-12)
+
+
+def test_an_input_without_feedthrough_from_a_later_loop_block_carries_no_derivative():
+    """Native ring a.y = x - 0.5 a.u, b.y = 1 + 0.3 b.u, and b.z = 2 b.u into a.w, an input of
+    a without feedthrough (it drives ẋ only) from the block evaluated after a: the chain
+    treats it as constant (it was an IndexError), equal to forward differences to 1e-6; at
+    t0 (x = 1) a.y = (1 - 0.5) / 1.15 to 1e-10, with either block first."""
+    import casadi as ca
+
+    from dmeda_ctrl.fmu.native import NativeBlock
+
+    x, t, p = ca.SX.sym("x", 1), ca.SX.sym("t"), ca.SX.sym("p", 0)
+    ua, ub = ca.SX.sym("ua", 2), ca.SX.sym("ub", 1)
+    fa = ca.Function("fa", [x, ua, t, p], [ca.vertcat(x[0] - 0.5 * ua[0]), ca.vertcat(ua[1] - x[0])])
+    fb = ca.Function(
+        "fb", [ca.SX.sym("xb", 0), ub, t, p], [ca.vertcat(1 + 0.3 * ub[0], 2 * ub[0]), ca.SX(0, 1)]
+    )
+    conns = [("a.y", "b.u"), ("b.y", "a.u"), ("b.z", "a.w")]
+    for first in ("a", "b"):
+        a = NativeBlock("a", fa, inputs=["u", "w"], outputs=["y"], states=["x"], x0=[1.0])
+        b = NativeBlock("b", fb, inputs=["u"], outputs=["y", "z"])
+        blocks = [a, b] if first == "a" else [b, a]
+        solver = _solver(System(blocks, conns))
+        assert solver.jacobian_kind == "directional derivatives" and solver.final_pass == (first == "a")
+        xt = np.array([0.7])
+        r = solver.residual(0, 0.0, xt)
+        fd = solver.jacobian(0, 0.0, xt, r, differences=True)
+        np.testing.assert_allclose(solver.jacobian(0, 0.0, xt, r), fd, rtol=0, atol=1e-6)
+        res = System(blocks, conns).run(0.02, 0.01)
+        assert res.meta["algebraic_loops"][0]["jacobian"] == "directional derivatives"
+        np.testing.assert_allclose(res.outputs["a.y"][0], 0.5 / 1.15, rtol=0, atol=1e-10)

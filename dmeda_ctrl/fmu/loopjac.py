@@ -222,6 +222,11 @@ def chain_jacobian(
         if c.target in cols:
             links[index[ti]].append((rows, -1, np.arange(cols[c.target].start, cols[c.target].stop)))
             continue
+        if index[si] >= index[ti]:
+            # a source evaluated at or after its target: an input without feedthrough (the
+            # order puts a feedthrough input's source first) that holds the previous
+            # evaluation's value, constant in x within g(x)
+            continue
         src_rows = derivs[index[si]].ports.rows(*by_name[si].output_array(sv), output=True)  # type: ignore[union-attr]
         if src_rows is not None:
             links[index[ti]].append((rows, index[si], src_rows))
