@@ -18,7 +18,7 @@ import numpy as np
 from .adapter import EventInfo, FMUStop
 from .blocks import FMUBlock
 from .native import NativeBlock, SignalBlock
-from .plan import RunPlan, pull_send
+from .plan import RunPlan
 
 __all__ = ["StagePart"]
 
@@ -43,28 +43,12 @@ class StagePart:
         self.n_states = int(bounds[-1])
         self.n_indicators = sum(b.adapter.n_indicators for b in self.fmus)
         ft = {b.name for b in plan.ft_blocks}
-        self._ft = [
-            (pull_send(plan.copies[b.name], b.send()), b.refresh()) for b in plan.ft_blocks
-        ] * plan.passes
         self._plain_refresh = [
             b.refresh() for b in plan.blocks if b.name not in ft and not isinstance(b, SignalBlock)
         ]
-        self._plain_send = [
-            pull_send(plan.copies[b.name], b.send())
-            for b in plan.blocks
-            if b.name not in ft and plan.copies[b.name]
-        ]
-        # inputs evaluated after their block (no feedthrough through them): sent again
-        self._ft += [
-            (
-                pull_send([plan.connection_copy(c) for c in conns], b.send()),
-                b.refresh() if isinstance(b, NativeBlock) else _noop,
-            )
-            for b, conns in plan.late
-        ]
-        if plan.loops:  # the plan's exchange: units in order (a loop: its Newton solve), then sends
-            self._ft = [(call, _noop) for call in plan.exchange_calls()]
-            self._plain_send = []
+        # the plan's exchange: feedthrough units in order (a loop: its Newton solve), the
+        # inputs evaluated after their block sent again, then the other blocks' sends
+        self._exchange = plan.exchange_calls()
         self._native_late = [b.refresh() for b in self.natives if b.name not in ft]
         nexts = [
             b.init_info.next_time
@@ -96,11 +80,8 @@ class StagePart:
             s.y[:] = np.asarray(s.sample(np.array([t])), dtype=float).reshape(-1)
         for r in self._plain_refresh:
             r(0, t)
-        for pull, refresh in self._ft:
-            pull(0, t)
-            refresh(0, t)
-        for send in self._plain_send:
-            send(0, t)
+        for call in self._exchange:
+            call(0, t)
         for r in self._native_late:
             r(0, t)
 
@@ -213,10 +194,6 @@ class StagePart:
         """
         parts = [b.adapter.get_nominals() for b in self.fmus] + [np.ones(b.x.size) for b in self.natives]
         return _stack(parts)
-
-
-def _noop(k: int, t: float) -> None:
-    return None
 
 
 def _stack(parts: list[np.ndarray]) -> np.ndarray:
