@@ -151,3 +151,20 @@ def test_close_formats_what_a_slow_writer_has_not_begun(tmp_path):
     stream.close(2000)
     assert started == [0] and stream.stats["batches"] == 1 and stream.stats["tail_rows"] == 1900
     assert (tmp_path / "r.csv").read_bytes() == csvwrite.csv_bytes(full)
+
+
+def test_a_stream_that_cannot_start_its_writer_closes_its_file_and_leaves_nothing(tmp_path, monkeypatch):
+    import gc
+    import warnings
+
+    def refuse(*args):
+        raise RuntimeError("can't start new thread")
+
+    monkeypatch.setattr(csvwrite._thread, "start_new_thread", refuse)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always", ResourceWarning)
+        with pytest.raises(RuntimeError, match="can't start new thread"):
+            csvwrite.CSVStream(tmp_path / "run.csv", {"time": np.zeros(3)})
+        gc.collect()
+    assert list(tmp_path.iterdir()) == []
+    assert not [w for w in seen if issubclass(w.category, ResourceWarning)]

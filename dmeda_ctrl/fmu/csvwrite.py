@@ -27,7 +27,7 @@ import os
 import threading
 import time
 from collections.abc import Iterator, Mapping
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
@@ -350,17 +350,20 @@ class CSVStream:
         self.stats: dict[str, Any] = {"rows": 0, "bytes": 0, "batches": 0, "writer_cpu_seconds": 0.0}
         self._target = atomic_path(path)
         tmp = self._target.__enter__()
+        fh: IO[bytes] | None = None
         try:
-            self._fh = open(tmp, "wb")  # noqa: SIM115 - closed by close()/abort()
+            fh = self._fh = open(tmp, "wb")  # noqa: SIM115 - closed by close()/abort()
             header = (",".join(_quoted_name(k) for k in self.names) + "\n").encode()
-            self._fh.write(header)
+            fh.write(header)
+            self.stats["bytes"] = len(header)
+            # not threading.Thread: its start() waits until the new thread runs, milliseconds on
+            # a busy machine; the writer needs no join (close/abort wait for its block only)
+            _thread.start_new_thread(self._work, ())
         except BaseException as exc:
+            if fh is not None:
+                fh.close()  # before the temporary goes
             self._target.__exit__(type(exc), exc, exc.__traceback__)
             raise
-        self.stats["bytes"] = len(header)
-        # not threading.Thread: its start() waits until the new thread runs, milliseconds on
-        # a busy machine; the writer needs no join (close/abort wait for its block only)
-        _thread.start_new_thread(self._work, ())
 
     def __enter__(self) -> CSVStream:
         return self
