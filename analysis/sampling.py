@@ -478,6 +478,37 @@ def _observer_margin(obs: Any) -> bool:
     return bool(schur_stable(obs.error_matrix() / radius))
 
 
+def _checked_periods(periods: Any, methods: Sequence[str], max_phase_loss_deg: float) -> np.ndarray:
+    """The sorted periods of a sweep, its methods and rule checked (and the ``batch`` limit)."""
+    Ts = np.sort(np.asarray(periods, dtype=float).ravel())
+    if Ts.size == 0 or not np.all(np.isfinite(Ts) & (Ts > 0)):
+        raise AnalysisError("the periods must be finite and > 0 (at least one)")
+    if not methods:
+        raise AnalysisError("no discretisation method to sweep")
+    if not (math.isfinite(max_phase_loss_deg) and max_phase_loss_deg > 0):
+        raise AnalysisError(f"the allowed phase loss must be > 0, got {max_phase_loss_deg!r}")
+    check_limit("batch", Ts.size * len(methods), f"{Ts.size} periods x {len(methods)} methods")
+    return Ts
+
+
+def _sweep_row(res: Any, c: Any, cont: Any, w_o: float, observer: Any) -> SamplingRow:
+    """The row of one sampled analysis *res*: its channel *c* against the continuous *cont*."""
+    return SamplingRow(
+        method=res.method,
+        period=res.period,
+        omega_o_T=w_o * res.period,
+        stable=res.stable,
+        phase_margin_deg=c.phase_margin_deg,
+        gain_margin=c.gain_margin,
+        gain_crossover_rad_s=c.gain_crossover_rad_s,
+        delay_margin_s=c.delay_margin_s,
+        phase_loss_deg=cont.phase_margin_deg - c.phase_margin_deg,
+        min_damping=res.min_damping,
+        observer_stable=res.observer_stable,
+        observer_margin=_observer_margin(observer),
+    )
+
+
 def sampling_sweep(
     ml: ModelLoop,
     periods: Sequence[float] | None = None,
@@ -520,37 +551,14 @@ def sampling_sweep(
     from .model_loop import analyse_model_loop
     from .sampled_loop import analyse_sampled_loop
 
-    Ts = np.sort(np.asarray(default_periods(ml) if periods is None else periods, dtype=float).ravel())
-    if Ts.size == 0 or not np.all(np.isfinite(Ts) & (Ts > 0)):
-        raise AnalysisError("the periods must be finite and > 0 (at least one)")
-    if not methods:
-        raise AnalysisError("no discretisation method to sweep")
-    if not (math.isfinite(max_phase_loss_deg) and max_phase_loss_deg > 0):
-        raise AnalysisError(f"the allowed phase loss must be > 0, got {max_phase_loss_deg!r}")
-    check_limit("batch", Ts.size * len(methods), f"{Ts.size} periods x {len(methods)} methods")
+    Ts = _checked_periods(default_periods(ml) if periods is None else periods, methods, max_phase_loss_deg)
     (cont,) = analyse_model_loop(ml).channels[:1]
     w_o = _bandwidth(ml)
     rows = []
     for m in methods:
         for T in Ts:
             res = analyse_sampled_loop(ml, float(T), m, form, delay_samples)
-            c = res.channels[0]
-            rows.append(
-                SamplingRow(
-                    method=res.method,
-                    period=res.period,
-                    omega_o_T=w_o * res.period,
-                    stable=res.stable,
-                    phase_margin_deg=c.phase_margin_deg,
-                    gain_margin=c.gain_margin,
-                    gain_crossover_rad_s=c.gain_crossover_rad_s,
-                    delay_margin_s=c.delay_margin_s,
-                    phase_loss_deg=cont.phase_margin_deg - c.phase_margin_deg,
-                    min_damping=res.min_damping,
-                    observer_stable=res.observer_stable,
-                    observer_margin=_observer_margin(_observer_of(ml, res)),
-                )
-            )
+            rows.append(_sweep_row(res, res.channels[0], cont, w_o, _observer_of(ml, res)))
     return SamplingSweep(
         name=ml.name,
         form=form,

@@ -18,12 +18,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from dmeda_ctrl.config import Config, ESOGains, default_config
-from dmeda_ctrl.errors import AnalysisError
-from dmeda_ctrl.limits import check_limit
 
 from .loops import loop_analysis
 from .sampled_robot import analyse_sampled_robot_loop
-from .sampling import DEFAULT_MAX_PHASE_LOSS_DEG, SamplingRow, SamplingSweep, _observer_margin
+from .sampling import DEFAULT_MAX_PHASE_LOSS_DEG, SamplingSweep, _checked_periods, _sweep_row
 
 __all__ = ["robot_sampling_sweep", "robot_observer_bandwidth"]
 
@@ -106,14 +104,7 @@ def robot_sampling_sweep(
     w_o = robot_observer_bandwidth(gains)
     w = w_o if math.isfinite(w_o) else float(np.abs(design.poles()).max())
     swept = np.logspace(math.log10(0.01 / w), math.log10(3.0 / w), 13) if periods is None else periods
-    Ts = np.sort(np.asarray(swept, dtype=float).ravel())
-    if Ts.size == 0 or not np.all(np.isfinite(Ts) & (Ts > 0)):
-        raise AnalysisError("the periods must be finite and > 0 (at least one)")
-    if not methods:
-        raise AnalysisError("no discretisation method to sweep")
-    if not (math.isfinite(max_phase_loss_deg) and max_phase_loss_deg > 0):
-        raise AnalysisError(f"the allowed phase loss must be > 0, got {max_phase_loss_deg!r}")
-    check_limit("batch", Ts.size * len(methods), f"{Ts.size} periods x {len(methods)} methods")
+    Ts = _checked_periods(swept, methods, max_phase_loss_deg)
     cont_loop = loop_analysis(
         cfg, v_ref, omega_ref, eso=gains, outer_loop=outer_loop, coordinates=coordinates
     )
@@ -133,23 +124,8 @@ def robot_sampling_sweep(
                 outer_loop=outer_loop,
                 coordinates=coordinates,
             )
-            c = res.channel(cont.channel)
-            rows.append(
-                SamplingRow(
-                    method=res.method,
-                    period=res.period,
-                    omega_o_T=w_o * res.period,
-                    stable=res.stable,
-                    phase_margin_deg=c.phase_margin_deg,
-                    gain_margin=c.gain_margin,
-                    gain_crossover_rad_s=c.gain_crossover_rad_s,
-                    delay_margin_s=c.delay_margin_s,
-                    phase_loss_deg=cont.phase_margin_deg - c.phase_margin_deg,
-                    min_damping=res.min_damping,
-                    observer_stable=res.observer_stable,
-                    observer_margin=_observer_margin(discretise_eso(design, res.period, res.method, form)),
-                )
-            )
+            observer = discretise_eso(design, res.period, res.method, form)
+            rows.append(_sweep_row(res, res.channel(cont.channel), cont, w_o, observer))
     return SamplingSweep(
         name="robot",
         form=form,
