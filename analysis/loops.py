@@ -75,6 +75,19 @@ def analytic_velocity_loop(kf: float, beta1: float, beta2: float) -> Any:
     return control.tf([kf, kf * beta1 + beta2, kf * beta2], [1.0, beta1, 0.0, 0.0], name="L")
 
 
+def _channel_named(channels: tuple[ChannelLoop, ...], name: str) -> ChannelLoop:
+    """The channel *name* of *channels* (the robot's continuous and sampled analyses)."""
+    for c in channels:
+        if c.channel == name:
+            return c
+    raise AnalysisError(f"no channel {name!r}; channels are {[c.channel for c in channels]}")
+
+
+def _eso_json(eso: ESOGains) -> dict[str, float]:
+    """The ``eso`` entry of the robot's loop JSON (continuous and sampled)."""
+    return {"beta1": eso.beta1, "beta2": eso.beta2, "alpha": eso.alpha, "delta": eso.delta}
+
+
 @dataclass(frozen=True)
 class LoopAnalysis:
     """Loop-at-a-time analysis of the (velocity or full tracking) loop.
@@ -127,10 +140,7 @@ class LoopAnalysis:
         ChannelLoop
             The channel's loop transfer function and its margins.
         """
-        for c in self.channels:
-            if c.channel == name:
-                return c
-        raise AnalysisError(f"no channel {name!r}; channels are {[c.channel for c in self.channels]}")
+        return _channel_named(self.channels, name)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form used by ``dmeda analyse loop``.
@@ -146,12 +156,7 @@ class LoopAnalysis:
             "closed_loop_poles": [[float(p.real), float(p.imag)] for p in self.closed_loop.eigenvalues],
             "coordinates": self.coordinates,
             "outer_loop": self.outer_loop,
-            "eso": {
-                "beta1": self.eso.beta1,
-                "beta2": self.eso.beta2,
-                "alpha": self.eso.alpha,
-                "delta": self.eso.delta,
-            },
+            "eso": _eso_json(self.eso),
             "v_ref": self.v_ref,
             "omega_ref": self.omega_ref,
             "channels": {c.channel: c.to_dict() for c in self.channels},

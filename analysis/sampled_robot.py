@@ -38,7 +38,7 @@ from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.models.robot_loops import pose_from_errors
 
 from .error_models import tracking_error_loop
-from .loops import _CHANNELS, ChannelLoop
+from .loops import _CHANNELS, ChannelLoop, _channel_named, _eso_json
 from .sampled_loop import SampledPoles, _verdict, discrete_channel
 from .sampled_margins import zoh_matrices
 
@@ -276,10 +276,7 @@ class SampledRobotAnalysis(SampledPoles):
         ChannelLoop
             The discrete loop ``L`` of channel *name* (``dt = T``) and its margins.
         """
-        for c in self.channels:
-            if c.channel == name:
-                return c
-        raise AnalysisError(f"no channel {name!r}; channels are {[c.channel for c in self.channels]}")
+        return _channel_named(self.channels, name)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form: the keys of the continuous robot analysis, plus ``closed_loop_poles_z`` and ``sampling``.
@@ -301,12 +298,7 @@ class SampledRobotAnalysis(SampledPoles):
             "closed_loop_poles_z": [[float(p.real), float(p.imag)] for p in self.poles_z],
             "coordinates": self.coordinates,
             "outer_loop": self.outer_loop,
-            "eso": {
-                "beta1": self.eso.beta1,
-                "beta2": self.eso.beta2,
-                "alpha": self.eso.alpha,
-                "delta": self.eso.delta,
-            },
+            "eso": _eso_json(self.eso),
             "v_ref": self.v_ref,
             "omega_ref": self.omega_ref,
             "states": list(self.state_names),
