@@ -27,8 +27,8 @@ from dmeda_ctrl.errors import DivergenceError
 from dmeda_ctrl.models.batch import BatchResult
 from dmeda_ctrl.models.entry import ModelLoop, resolve_model
 from dmeda_ctrl.models.loop_batch import LOOP_METRIC_NAMES, simulate_loop_batch
-from dmeda_ctrl.models.loop_run import InputDisturbance, prepare_loop_run, simulate_loop
-from dmeda_ctrl.models.sampled_loop import prepare_sampled_loop_run, simulate_sampled_loop
+from dmeda_ctrl.models.loop_run import InputDisturbance, PreparedRun, prepare_loop_run
+from dmeda_ctrl.models.sampled_loop import PreparedSampledRun, prepare_sampled_loop_run
 from dmeda_ctrl.models.user_model import ControllerSpec
 
 __all__ = ["ModelLoopSpec", "SweepLoop"]
@@ -222,21 +222,16 @@ class ModelLoopSpec:
         ModelError
             Naming the problem.
         """
+        self._prepared(duration, dt)
+
+    def _prepared(self, duration: float, dt: float) -> PreparedRun | PreparedSampledRun:
+        """The loop's run built once (continuous, or at :attr:`period`), for any parameter vector."""
         ml, dist = self.build().ml, self.input_disturbance()
         if self.period is None:
-            prepare_loop_run(ml, duration, dt, setpoint=self.setpoint, disturbance=dist)
-        else:
-            prepare_sampled_loop_run(
-                ml,
-                duration,
-                dt,
-                self.period,
-                method=self.method,
-                form=self.form,
-                delay_samples=self.delay_samples,
-                setpoint=self.setpoint,
-                disturbance=dist,
-            )
+            return prepare_loop_run(ml, duration, dt, setpoint=self.setpoint, disturbance=dist)
+        return prepare_sampled_loop_run(
+            ml, duration, dt, setpoint=self.setpoint, disturbance=dist, **self.sampled()
+        )
 
     def describe(self) -> dict[str, Any]:
         """The study's settings of this loop (``meta`` of the summary).
@@ -271,27 +266,13 @@ class ModelLoopSpec:
         list of (int, LoopSimulation)
             ``(index, run)`` for each index of *order* whose run does not diverge, in *order*.
         """
-        import dataclasses
-
-        ml, dist = self.build().ml, self.input_disturbance()
+        if not order:
+            return []
+        prep = self._prepared(duration, dt)  # compiled once for all the runs
         out = []
         for i in order:
-            one = dataclasses.replace(ml, p0=batch.parameters[i].copy())
             try:
-                if self.period is None:
-                    res = simulate_loop(one, duration, dt, setpoint=self.setpoint, disturbance=dist)
-                else:
-                    res = simulate_sampled_loop(
-                        one,
-                        duration,
-                        dt,
-                        self.period,
-                        method=self.method,
-                        form=self.form,
-                        delay_samples=self.delay_samples,
-                        setpoint=self.setpoint,
-                        disturbance=dist,
-                    )
+                res = prep.simulate(batch.parameters[i].copy())
             except DivergenceError:
                 continue
             out.append((i, res))
