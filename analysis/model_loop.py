@@ -22,7 +22,7 @@ cut loop closed again, A + B C — the same code path with these additions.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import casadi as ca
@@ -235,7 +235,7 @@ def _read_cut(
         except np.linalg.LinAlgError:
             raise AnalysisError("the input matrix of the cut is singular") from None
     A_cl = A + B @ C
-    closed = StabilityResult(**{**stability(A_cl).__dict__, "state_names": tuple(ml.loop.states.names)})
+    closed = replace(stability(A_cl), state_names=tuple(ml.loop.states.names))
     return channels, B, C, closed, stability_reason(A_cl, closed)
 
 
