@@ -124,9 +124,7 @@ class ModelLoopSpec:
         InputDisturbance or None
             None without a disturbance.
         """
-        if self.disturbance in (None, "none"):
-            return None
-        return InputDisturbance.parse(str(self.disturbance))
+        return InputDisturbance.from_option(self.disturbance)
 
     def sampled(self) -> dict[str, Any]:
         """The discrete controller's keywords (empty without a :attr:`period`).

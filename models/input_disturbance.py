@@ -67,6 +67,27 @@ class InputDisturbance:
             object.__setattr__(self, "period", period)
 
     @classmethod
+    def from_option(cls, spec: str | None) -> InputDisturbance | None:
+        """The ``--disturbance`` option's disturbance: None for None or ``"none"``, else :meth:`parse`.
+
+        Parameters
+        ----------
+        spec : str or None
+            The option's value.
+
+        Returns
+        -------
+        InputDisturbance or None
+            None without a disturbance.
+
+        Raises
+        ------
+        ModelError
+            As :meth:`parse`.
+        """
+        return None if spec in (None, "none") else cls.parse(str(spec))
+
+    @classmethod
     def parse(cls, spec: str) -> InputDisturbance:
         """Parse ``NAME:step|square|sine:AMPLITUDE[:PERIOD]``.
 

@@ -327,8 +327,7 @@ def loop_track(
     from .loop_run import prepare_loop_run
     from .sampled_loop import prepare_sampled_loop_run
 
-    given = disturbance not in (None, "none")
-    dist = InputDisturbance.parse(str(disturbance)) if given else None
+    dist = InputDisturbance.from_option(disturbance)
     T = LOOP_DURATION if duration is None else float(duration)
     settings: dict[str, Any] = dict(
         model=ml.name, setpoint=setpoint, disturbance=disturbance, duration=T, dt=dt

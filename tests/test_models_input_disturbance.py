@@ -50,3 +50,11 @@ def test_the_waveforms_and_their_strings():
 def test_the_old_import_names_are_the_same_objects():
     assert loop_run.InputDisturbance is input_disturbance.InputDisturbance
     assert loop_run.DISTURBANCE_KINDS is input_disturbance.DISTURBANCE_KINDS
+
+
+def test_the_option_without_a_disturbance_is_none_and_any_other_is_parsed():
+    assert InputDisturbance.from_option(None) is None
+    assert InputDisturbance.from_option("none") is None
+    assert InputDisturbance.from_option("F:square:2:0.4") == InputDisturbance.parse("F:square:2:0.4")
+    with pytest.raises(ModelError, match=re.escape("unknown kind 'stpe'")):
+        InputDisturbance.from_option("F:stpe:1")
