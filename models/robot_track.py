@@ -170,7 +170,7 @@ class RobotTrack:
         return TrackResult(report, robot_summary, result)
 
     def _run_sampled(self) -> TrackResult:
-        from .sampled_robot import sampled_robot_result, simulate_sampled_robot
+        from .sampled_robot import sampled_robot_result, simulate_sampled_robot, unstable_eso_hint
 
         ctrl, loop = self.discrete, self.loop
         try:
@@ -178,13 +178,9 @@ class RobotTrack:
                 loop, ctrl, self.duration, substeps=self.substeps, x0=loop.x0(self.initial_offset)
             )
         except DivergenceError as exc:
-            if not ctrl.observer.is_stable:
-                s = self.settings
-                hint = (
-                    f"the discrete ESO is unstable ({s['discretisation']} at --period {s['period']:g} s): "
-                    "try --method zoh"
-                )
-                exc = DivergenceError(f"{exc}; {hint}", exc.t, exc.reason)
+            hint = unstable_eso_hint(ctrl)
+            if hint:
+                exc = DivergenceError(f"{exc}{hint}", exc.t, exc.reason)
             return failed_run(self.settings, exc, robot_summary)
         result = sampled_robot_result(loop, ctrl, run, dict(self.settings))
         report: dict[str, Any] = dict(result.metrics.to_dict(), **self.settings, diverged=False)

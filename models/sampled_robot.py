@@ -35,7 +35,13 @@ from .results import SimulationResult, assemble_result
 from .sampled import DEFAULT_STATE_BOUND, SampledSimulation
 from .tracking_loop import ClosedLoop
 
-__all__ = ["simulate_sampled_robot", "robot_sample_function", "sampled_robot_batch", "sampled_robot_result"]
+__all__ = [
+    "simulate_sampled_robot",
+    "robot_sample_function",
+    "sampled_robot_batch",
+    "sampled_robot_result",
+    "unstable_eso_hint",
+]
 
 
 def robot_sample_function(loop: ClosedLoop, controller: DiscreteDmeDa, substeps: int = 4) -> ca.Function:
@@ -227,6 +233,26 @@ def sampled_robot_result(
     return assemble_result(loop, run.t, states, pv, meta, applied=tau, torques=tau)
 
 
+def unstable_eso_hint(controller: DiscreteDmeDa) -> str:
+    """What a diverged sampled run of the robot adds to its message when its ESO is unstable.
+
+    Parameters
+    ----------
+    controller : DiscreteDmeDa
+        The discrete controller of the run.
+
+    Returns
+    -------
+    str
+        ``"; the discrete ESO is unstable (METHOD at --period T s): try --method zoh"``, or empty
+        when the discrete ESO is stable.
+    """
+    obs = controller.observer
+    if obs.is_stable:
+        return ""
+    return f"; the discrete ESO is unstable ({obs.method} at --period {obs.period:g} s): try --method zoh"
+
+
 def sampled_robot_batch(
     loop: ClosedLoop,
     controller: DiscreteDmeDa,
@@ -291,12 +317,7 @@ def sampled_robot_batch(
     reasons: list[str | None] = [None] * n
     run, times, bound = _prepared(loop, controller, duration, substeps, DEFAULT_STATE_BOUND)
     x0 = loop.x0(initial_offset)
-    obs = controller.observer  # the hint of dmeda track --period
-    hint = (
-        ""
-        if obs.is_stable
-        else f"; the discrete ESO is unstable ({obs.method} at --period {obs.period:g} s): try --method zoh"
-    )
+    hint = unstable_eso_hint(controller)
     for i in range(n):
         if stop is not None and stop.is_set():
             raise RunStopped("the batch was stopped")

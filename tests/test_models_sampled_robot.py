@@ -9,7 +9,7 @@ import pytest
 from dmeda_ctrl.config import Config, ESOGains
 from dmeda_ctrl.errors import DivergenceError, ModelError
 from dmeda_ctrl.models.discrete_robot import discretise_dme_da
-from dmeda_ctrl.models.sampled_robot import simulate_sampled_robot
+from dmeda_ctrl.models.sampled_robot import simulate_sampled_robot, unstable_eso_hint
 from dmeda_ctrl.models.simulation import simulate
 from dmeda_ctrl.models.tracking_loop import ClosedLoopOptions, closed_loop
 
@@ -37,6 +37,13 @@ def test_unstable_euler_observer_diverges():
     with pytest.raises(DivergenceError, match="sampled robot loop diverged at t = "):
         simulate_sampled_robot(loop, c, 60.0)
     assert discretise_dme_da(0.06, "zoh", config=cfg).observer.is_stable
+
+
+def test_the_unstable_eso_hint_names_the_method_and_period_only_when_unstable():
+    cfg = Config(eso=ESOGains.from_bandwidth(40.0))
+    hint = "; the discrete ESO is unstable (euler at --period 0.06 s): try --method zoh"
+    assert unstable_eso_hint(discretise_dme_da(0.06, "euler", config=cfg)) == hint
+    assert unstable_eso_hint(discretise_dme_da(0.06, "zoh", config=cfg)) == ""
 
 
 def test_bad_input():
