@@ -27,8 +27,8 @@ from dmeda_ctrl.errors import DivergenceError
 from dmeda_ctrl.models.batch import BatchResult
 from dmeda_ctrl.models.entry import ModelLoop, resolve_model
 from dmeda_ctrl.models.loop_batch import LOOP_METRIC_NAMES, simulate_loop_batch
-from dmeda_ctrl.models.loop_run import InputDisturbance, PreparedRun, prepare_loop_run
-from dmeda_ctrl.models.sampled_loop import PreparedSampledRun, prepare_sampled_loop_run
+from dmeda_ctrl.models.loop_run import InputDisturbance, PreparedRun
+from dmeda_ctrl.models.sampled_loop import PreparedSampledRun, prepare_loop_or_sampled_run
 from dmeda_ctrl.models.user_model import ControllerSpec
 
 __all__ = ["ModelLoopSpec", "SweepLoop"]
@@ -224,11 +224,13 @@ class ModelLoopSpec:
 
     def _prepared(self, duration: float, dt: float) -> PreparedRun | PreparedSampledRun:
         """The loop's run built once (continuous, or at :attr:`period`), for any parameter vector."""
-        ml, dist = self.build().ml, self.input_disturbance()
-        if self.period is None:
-            return prepare_loop_run(ml, duration, dt, setpoint=self.setpoint, disturbance=dist)
-        return prepare_sampled_loop_run(
-            ml, duration, dt, setpoint=self.setpoint, disturbance=dist, **self.sampled()
+        return prepare_loop_or_sampled_run(
+            self.build().ml,
+            duration,
+            dt,
+            setpoint=self.setpoint,
+            disturbance=self.input_disturbance(),
+            **self.sampled(),
         )
 
     def describe(self) -> dict[str, Any]:

@@ -37,11 +37,17 @@ from .discrete_control import DiscreteController, discretise
 from .input_disturbance import InputDisturbance
 from .integrators import rk4_step
 from .loop_checks import check_run
-from .loop_run import check_times, disturbance_target
+from .loop_run import PreparedRun, check_times, disturbance_target, prepare_loop_run
 from .loop_simulation import LoopSimulation, loop_result
 from .monitor import MonitorOptions
 
-__all__ = ["PreparedSampledRun", "prepare_sampled_loop_run", "simulate_sampled_loop", "samples_per_period"]
+__all__ = [
+    "PreparedSampledRun",
+    "prepare_loop_or_sampled_run",
+    "prepare_sampled_loop_run",
+    "simulate_sampled_loop",
+    "samples_per_period",
+]
 
 #: Relative tolerance of ``period / dt`` being a whole number.
 _DIVIDE_TOLERANCE = 1e-9
@@ -359,3 +365,56 @@ def prepare_sampled_loop_run(
     sample, held, signals, ref = _functions(ml, ctrl, disturbance, m, dt)
     run = sample.mapaccum("sampled_loop_run", K, [0, 1], [0, 1])
     return PreparedSampledRun(ml, ctrl, run, held, signals, ref, u, r0, K, m, float(dt), disturbance, opts)
+
+
+def prepare_loop_or_sampled_run(
+    ml: Any,
+    duration: float,
+    dt: float,
+    period: float | None = None,
+    *,
+    method: str = "zoh",
+    form: str = "predictive",
+    delay_samples: int = 0,
+    setpoint: float | None = None,
+    disturbance: InputDisturbance | None = None,
+) -> PreparedRun | PreparedSampledRun:
+    """The run of a resolved loop built once: continuous without *period*, else sampled.
+
+    Parameters
+    ----------
+    ml, duration, dt, setpoint, disturbance
+        As :func:`~.loop_run.prepare_loop_run`.
+    period : float, optional
+        Run the loop's ADRC controller discretely at this sample period [s]
+        (:func:`prepare_sampled_loop_run`, with *method*, *form* and *delay_samples*).
+    method, form : str
+        The discrete observer's method and form (with *period*).
+    delay_samples : int
+        Computation delay [samples] (with *period*).
+
+    Returns
+    -------
+    PreparedRun or PreparedSampledRun
+        Either way ``simulate(p)`` runs one parameter vector.
+
+    Raises
+    ------
+    ModelError
+        As :func:`~.loop_run.prepare_loop_run` or :func:`prepare_sampled_loop_run`.
+    LimitError
+        More samples than the ``samples`` limit.
+    """
+    if period is None:
+        return prepare_loop_run(ml, duration, dt, setpoint=setpoint, disturbance=disturbance)
+    return prepare_sampled_loop_run(
+        ml,
+        duration,
+        dt,
+        period,
+        method=method,
+        form=form,
+        delay_samples=delay_samples,
+        setpoint=setpoint,
+        disturbance=disturbance,
+    )

@@ -324,19 +324,16 @@ def loop_track(
     LimitError
         More samples than the ``samples`` limit.
     """
-    from .loop_run import prepare_loop_run
-    from .sampled_loop import prepare_sampled_loop_run
+    from .sampled_loop import prepare_loop_or_sampled_run
 
     dist = InputDisturbance.from_option(disturbance)
     T = LOOP_DURATION if duration is None else float(duration)
     settings: dict[str, Any] = dict(
         model=ml.name, setpoint=setpoint, disturbance=disturbance, duration=T, dt=dt
     )
-    if period is None:
-        prepared: Any = prepare_loop_run(ml, T, dt, setpoint=setpoint, disturbance=dist)
-        return LoopTrack(ml, prepared, settings)
-    settings.update(period=period, discretisation=discretisation, form=form, delay_samples=delay_samples)
-    prepared = prepare_sampled_loop_run(
+    if period is not None:
+        settings.update(period=period, discretisation=discretisation, form=form, delay_samples=delay_samples)
+    prepared = prepare_loop_or_sampled_run(
         ml,
         T,
         dt,

@@ -10,9 +10,14 @@ from test_models_loop_run import _msd
 from dmeda_ctrl.errors import DivergenceError, ModelError
 from dmeda_ctrl.models.discrete_control import discretise
 from dmeda_ctrl.models.entry import ModelLoop
-from dmeda_ctrl.models.loop_run import InputDisturbance, simulate_loop
+from dmeda_ctrl.models.loop_run import InputDisturbance, PreparedRun, simulate_loop
 from dmeda_ctrl.models.sampled import simulate_sampled
-from dmeda_ctrl.models.sampled_loop import samples_per_period, simulate_sampled_loop
+from dmeda_ctrl.models.sampled_loop import (
+    PreparedSampledRun,
+    prepare_loop_or_sampled_run,
+    samples_per_period,
+    simulate_sampled_loop,
+)
 
 DT = 1e-3
 
@@ -121,3 +126,17 @@ def test_the_sample_limit_counts_the_controller_state(msd, monkeypatch):
     simulate_loop(msd, 0.1, DT, setpoint=1.0)  # 1313 values
     with pytest.raises(LimitError, match="the sampled simulation of 100 samples of 1 steps"):
         simulate_sampled_loop(msd, 0.1, DT, DT, delay_samples=64, setpoint=1.0)
+
+
+def test_prepare_loop_or_sampled_run_is_the_continuous_run_without_a_period_else_the_sampled(msd):
+    d = InputDisturbance.parse("F:step:0.5")
+    cont = prepare_loop_or_sampled_run(msd, 0.2, DT, setpoint=1.0, disturbance=d, method="bogus")
+    assert isinstance(cont, PreparedRun)  # without a period the discrete settings are unused
+    expected = simulate_loop(msd, 0.2, DT, setpoint=1.0, disturbance=d)
+    assert np.array_equal(cont.simulate(np.asarray(msd.p0)).states, expected.states)
+    kw = dict(method="tustin", form="current", delay_samples=1, setpoint=1.0, disturbance=d)
+    sampled = prepare_loop_or_sampled_run(msd, 0.2, DT, 0.01, **kw)
+    assert isinstance(sampled, PreparedSampledRun)
+    expected = simulate_sampled_loop(msd, 0.2, DT, 0.01, **kw)
+    assert np.array_equal(sampled.simulate(np.asarray(msd.p0)).states, expected.states)
+    assert sampled.simulate(np.asarray(msd.p0)).meta == expected.meta
