@@ -471,6 +471,27 @@ class SampledLoopAnalysis(SampledPoles):
         }
 
 
+def _nyquist_grid(T: float, omega: np.ndarray | None) -> np.ndarray:
+    """The grid of a sampled loop's peaks [rad/s]: *omega* checked within (0, π/T], or the default."""
+    nyq = math.pi / T
+    if omega is None:
+        return np.logspace(math.log10(min(1e-3, 1e-6 * nyq)), math.log10(nyq), 3000)
+    grid = np.asarray(omega, dtype=float)
+    if grid.size == 0 or not np.all((grid > 0) & (grid <= nyq * (1 + 1e-12))):
+        raise AnalysisError(f"the frequency grid must lie in (0, pi/T = {nyq:.6g}] rad/s")
+    return grid
+
+
+def _outside_notes(chans: tuple[ChannelLoop, ...]) -> list[str]:
+    """A note per channel whose open loop has poles outside the unit circle."""
+    return [
+        f"L_{c.channel} has {c.open_loop_rhp_poles} open-loop pole(s) outside the unit circle: read PM/GM "
+        "with the Nyquist plot"
+        for c in chans
+        if c.open_loop_rhp_poles
+    ]
+
+
 def analyse_sampled_loop(
     ml: ModelLoop,
     period: float,
@@ -509,13 +530,7 @@ def analyse_sampled_loop(
     """
     sl = sampled_loop(ml, period, method, form, delay_samples)
     T = sl.period
-    nyq = math.pi / T
-    if omega is None:
-        grid = np.logspace(math.log10(min(1e-3, 1e-6 * nyq)), math.log10(nyq), 3000)
-    else:
-        grid = np.asarray(omega, dtype=float)
-        if grid.size == 0 or not np.all((grid > 0) & (grid <= nyq * (1 + 1e-12))):
-            raise AnalysisError(f"the frequency grid must lie in (0, pi/T = {nyq:.6g}] rad/s")
+    grid = _nyquist_grid(T, omega)
     verdict, reason, poles = _verdict(sl.closed_loop_matrix(), sl.state_names, T)
     chans = tuple(_channel(name, sl, grid) for name in ml.control_inputs)
     obs = sl.controller.observer
@@ -529,12 +544,7 @@ def analyse_sampled_loop(
             else f"the {obs.method} observer is unstable"
         ]
     )
-    notes.extend(
-        f"L_{c.channel} has {c.open_loop_rhp_poles} open-loop pole(s) outside the unit circle: read PM/GM "
-        "with the Nyquist plot"
-        for c in chans
-        if c.open_loop_rhp_poles
-    )
+    notes.extend(_outside_notes(chans))
     loop = ml.loop
     point = {
         "x": loop.states.as_dict(ml.x0),

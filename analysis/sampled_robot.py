@@ -26,7 +26,6 @@ the margins tend to the continuous ones (the tests: 0.05° at T = 1e-5 s).
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -39,7 +38,7 @@ from dmeda_ctrl.models.robot_loops import pose_from_errors
 
 from .error_models import tracking_error_loop
 from .loops import _CHANNELS, ChannelLoop, _channel_named, _eso_json
-from .sampled_loop import SampledPoles, _verdict, discrete_channel
+from .sampled_loop import SampledPoles, _nyquist_grid, _outside_notes, _verdict, discrete_channel
 from .sampled_margins import zoh_matrices
 
 __all__ = ["SampledRobotLoop", "SampledRobotAnalysis", "sampled_robot_loop", "analyse_sampled_robot_loop"]
@@ -378,13 +377,7 @@ def analyse_sampled_robot_loop(
         coordinates=coordinates,
     )
     T = sl.period
-    nyq = math.pi / T
-    if omega is None:
-        grid = np.logspace(math.log10(min(1e-3, 1e-6 * nyq)), math.log10(nyq), 3000)
-    else:
-        grid = np.asarray(omega, dtype=float)
-        if grid.size == 0 or not np.all((grid > 0) & (grid <= nyq * (1 + 1e-12))):
-            raise AnalysisError(f"the frequency grid must lie in (0, pi/T = {nyq:.6g}] rad/s")
+    grid = _nyquist_grid(T, omega)
     verdict, reason, poles = _verdict(sl.A + sl.B @ sl.C, sl.state_names, T)
     chans = tuple(
         discrete_channel(name, T, *sl.channel_matrices(i), grid)
@@ -396,12 +389,7 @@ def analyse_sampled_robot_loop(
         if obs.is_stable
         else [f"the {obs.method} ESO is unstable (pole modulus {obs.spectral_radius:.4g})"]
     )
-    notes.extend(
-        f"L_{c.channel} has {c.open_loop_rhp_poles} open-loop pole(s) outside the unit circle: read PM/GM "
-        "with the Nyquist plot"
-        for c in chans
-        if c.open_loop_rhp_poles
-    )
+    notes.extend(_outside_notes(chans))
     return SampledRobotAnalysis(
         period=T,
         method=obs.method,
