@@ -31,6 +31,8 @@ from dmeda_ctrl.models.loop_run import InputDisturbance, PreparedRun
 from dmeda_ctrl.models.sampled_loop import PreparedSampledRun, prepare_loop_or_sampled_run
 from dmeda_ctrl.models.user_model import ControllerSpec
 
+from .robustness_tasks import built_once
+
 __all__ = ["ModelLoopSpec", "SweepLoop"]
 
 Pairs = tuple[tuple[str, float], ...]
@@ -61,7 +63,6 @@ class SweepLoop:
 
 
 _LOOPS: dict[ModelLoopSpec, SweepLoop] = {}
-_LOOPS_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -151,21 +152,18 @@ class ModelLoopSpec:
         SweepLoop
             The resolved loop, its parameter layout and nominal vector, cached per recipe.
         """
-        with _LOOPS_LOCK:
-            loop = _LOOPS.get(self)
-        if loop is None:
-            ml = resolve_model(
-                self.model,
-                controller=self.controller,
-                parameters=dict(self.parameters),
-                x0=dict(self.x0),
-                u0=dict(self.u0),
-                trim=self.trim,
-            )
-            loop = SweepLoop(ml, ml.loop.parameters, np.asarray(ml.p0, dtype=float))
-            with _LOOPS_LOCK:
-                _LOOPS[self] = loop
-        return loop
+        return built_once(_LOOPS, self, self._build)
+
+    def _build(self) -> SweepLoop:
+        ml = resolve_model(
+            self.model,
+            controller=self.controller,
+            parameters=dict(self.parameters),
+            x0=dict(self.x0),
+            u0=dict(self.u0),
+            trim=self.trim,
+        )
+        return SweepLoop(ml, ml.loop.parameters, np.asarray(ml.p0, dtype=float))
 
     def run_batch(
         self,

@@ -28,12 +28,13 @@ from dmeda_ctrl.models.sampled_robot import sampled_robot_batch, sampled_robot_r
 from dmeda_ctrl.models.simulation import simulate
 from dmeda_ctrl.models.tracking_loop import ClosedLoop, ClosedLoopOptions, closed_loop
 
+from .robustness_tasks import built_once
+
 __all__ = ["LoopSpec"]
 
 
 _LOOPS: dict[LoopSpec, ClosedLoop] = {}
 _CONTROLLERS: dict[LoopSpec, Any] = {}
-_LOOPS_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -179,34 +180,31 @@ class LoopSpec:
             No period, a controller other than DME-DA, noise or an actuation delay (what the
             discrete controller does not model), bad method, form or delay.
         """
-        with _LOOPS_LOCK:
-            ctrl = _CONTROLLERS.get(self)
-        if ctrl is None:
-            if self.period is None:
-                raise ModelError("the loop has no sample period: its controller is continuous")
-            o = self.options
-            for what, bad, why in (
-                (
-                    f"--controller {self.controller}",
-                    self.controller != "dme-da",
-                    "the discrete controller is DME-DA",
-                ),
-                ("--noise", o.noise > 0, "the discrete run has no measurement noise"),
-                ("--delay", o.delay > 0, "use --delay-samples N"),
-            ):
-                if bad:
-                    raise ModelError(f"{what} is not an option of --period ({why})")
-            ctrl = discretise_dme_da(
-                self.period,
-                self.method,
-                self.form,
-                config=self.config,
-                torque_limit=o.torque_limit,
-                delay_samples=self.delay_samples,
-            )
-            with _LOOPS_LOCK:
-                _CONTROLLERS[self] = ctrl
-        return ctrl
+        return built_once(_CONTROLLERS, self, self._discretise)
+
+    def _discretise(self) -> Any:
+        if self.period is None:
+            raise ModelError("the loop has no sample period: its controller is continuous")
+        o = self.options
+        for what, bad, why in (
+            (
+                f"--controller {self.controller}",
+                self.controller != "dme-da",
+                "the discrete controller is DME-DA",
+            ),
+            ("--noise", o.noise > 0, "the discrete run has no measurement noise"),
+            ("--delay", o.delay > 0, "use --delay-samples N"),
+        ):
+            if bad:
+                raise ModelError(f"{what} is not an option of --period ({why})")
+        return discretise_dme_da(
+            self.period,
+            self.method,
+            self.form,
+            config=self.config,
+            torque_limit=o.torque_limit,
+            delay_samples=self.delay_samples,
+        )
 
     def check_runs(self, duration: float, dt: float, varied: Sequence[str] = ()) -> None:
         """Refuse sampled runs that cannot start, before any work (nothing to check without :attr:`period`).
@@ -282,13 +280,10 @@ class LoopSpec:
         ClosedLoop
             The loop of this recipe (the same object for an equal spec in one process).
         """
-        with _LOOPS_LOCK:
-            loop = _LOOPS.get(self)
-        if loop is None:
-            ref: str | Reference = self.reference
-            if self.reference_span is not None:
-                ref = reference_from_spec(self.reference, span=self.reference_span)
-            loop = closed_loop(self.config, ref, self.disturbance, self.controller, self.options)
-            with _LOOPS_LOCK:
-                _LOOPS[self] = loop
-        return loop
+        return built_once(_LOOPS, self, self._build)
+
+    def _build(self) -> ClosedLoop:
+        ref: str | Reference = self.reference
+        if self.reference_span is not None:
+            ref = reference_from_spec(self.reference, span=self.reference_span)
+        return closed_loop(self.config, ref, self.disturbance, self.controller, self.options)

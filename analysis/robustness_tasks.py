@@ -20,9 +20,9 @@ import difflib
 import os
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_EXCEPTION, Future, ThreadPoolExecutor, wait
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -41,7 +41,40 @@ __all__ = [
     "merge_batches",
     "evaluate_study",
     "check_executor",
+    "built_once",
 ]
+
+_T = TypeVar("_T")
+_BUILT_LOCK = threading.Lock()
+
+
+def built_once(cache: dict[Any, _T], key: Any, build: Callable[[], _T]) -> _T:
+    """``cache[key]``, made by *build* the first time: what a recipe builds once per process.
+
+    The lock guards the dictionary only; *build* runs outside it (two threads that miss at once
+    both build, and the last stored is kept).
+
+    Parameters
+    ----------
+    cache : dict
+        The process's objects by recipe.
+    key : hashable
+        The recipe.
+    build : callable
+        ``build() -> object``, called on a miss.
+
+    Returns
+    -------
+    object
+        The cached or the newly built object.
+    """
+    with _BUILT_LOCK:
+        obj = cache.get(key)
+    if obj is None:
+        obj = build()
+        with _BUILT_LOCK:
+            cache[key] = obj
+    return obj
 
 
 class LoopRecipe(Protocol):

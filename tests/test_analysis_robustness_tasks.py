@@ -14,7 +14,7 @@ from dmeda_ctrl.analysis.robustness import (
     LoopSpec,
     robustness_study,
 )
-from dmeda_ctrl.analysis.robustness_tasks import check_executor
+from dmeda_ctrl.analysis.robustness_tasks import built_once, check_executor
 
 
 def _study(executor, **kwargs):
@@ -91,3 +91,22 @@ def test_a_thread_study_stops_its_running_tasks_when_one_fails(monkeypatch):
             workers=2, task_runs=2,
         )  # fmt: skip
     assert time.monotonic() - start < 3.0
+
+
+def test_built_once_builds_on_a_miss_only_and_caches_nothing_when_the_build_fails():
+    cache: dict = {}
+    calls = []
+
+    def build():
+        calls.append(1)
+        return object()
+
+    first = built_once(cache, "a", build)
+    assert built_once(cache, "a", build) is first and len(calls) == 1 and cache == {"a": first}
+
+    def fail():
+        raise ValueError("no loop")
+
+    with pytest.raises(ValueError, match="no loop"):
+        built_once(cache, "b", fail)
+    assert "b" not in cache
