@@ -27,9 +27,11 @@ from dmeda_ctrl.errors import DivergenceError
 from dmeda_ctrl.models.batch import BatchResult
 from dmeda_ctrl.models.entry import ModelLoop, resolve_model
 from dmeda_ctrl.models.loop_batch import LOOP_METRIC_NAMES, simulate_loop_batch
-from dmeda_ctrl.models.loop_run import InputDisturbance, prepare_loop_run, simulate_loop
-from dmeda_ctrl.models.sampled_loop import prepare_sampled_loop_run, simulate_sampled_loop
+from dmeda_ctrl.models.loop_run import InputDisturbance, PreparedRun
+from dmeda_ctrl.models.sampled_loop import PreparedSampledRun, prepare_loop_or_sampled_run
 from dmeda_ctrl.models.user_model import ControllerSpec
+
+from .robustness_tasks import built_once
 
 __all__ = ["ModelLoopSpec", "SweepLoop"]
 
@@ -61,7 +63,6 @@ class SweepLoop:
 
 
 _LOOPS: dict[ModelLoopSpec, SweepLoop] = {}
-_LOOPS_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -124,9 +125,7 @@ class ModelLoopSpec:
         InputDisturbance or None
             None without a disturbance.
         """
-        if self.disturbance in (None, "none"):
-            return None
-        return InputDisturbance.parse(str(self.disturbance))
+        return InputDisturbance.from_option(self.disturbance)
 
     def sampled(self) -> dict[str, Any]:
         """The discrete controller's keywords (empty without a :attr:`period`).
@@ -153,21 +152,18 @@ class ModelLoopSpec:
         SweepLoop
             The resolved loop, its parameter layout and nominal vector, cached per recipe.
         """
-        with _LOOPS_LOCK:
-            loop = _LOOPS.get(self)
-        if loop is None:
-            ml = resolve_model(
-                self.model,
-                controller=self.controller,
-                parameters=dict(self.parameters),
-                x0=dict(self.x0),
-                u0=dict(self.u0),
-                trim=self.trim,
-            )
-            loop = SweepLoop(ml, ml.loop.parameters, np.asarray(ml.p0, dtype=float))
-            with _LOOPS_LOCK:
-                _LOOPS[self] = loop
-        return loop
+        return built_once(_LOOPS, self, self._build)
+
+    def _build(self) -> SweepLoop:
+        ml = resolve_model(
+            self.model,
+            controller=self.controller,
+            parameters=dict(self.parameters),
+            x0=dict(self.x0),
+            u0=dict(self.u0),
+            trim=self.trim,
+        )
+        return SweepLoop(ml, ml.loop.parameters, np.asarray(ml.p0, dtype=float))
 
     def run_batch(
         self,
@@ -222,21 +218,18 @@ class ModelLoopSpec:
         ModelError
             Naming the problem.
         """
-        ml, dist = self.build().ml, self.input_disturbance()
-        if self.period is None:
-            prepare_loop_run(ml, duration, dt, setpoint=self.setpoint, disturbance=dist)
-        else:
-            prepare_sampled_loop_run(
-                ml,
-                duration,
-                dt,
-                self.period,
-                method=self.method,
-                form=self.form,
-                delay_samples=self.delay_samples,
-                setpoint=self.setpoint,
-                disturbance=dist,
-            )
+        self._prepared(duration, dt)
+
+    def _prepared(self, duration: float, dt: float) -> PreparedRun | PreparedSampledRun:
+        """The loop's run built once (continuous, or at :attr:`period`), for any parameter vector."""
+        return prepare_loop_or_sampled_run(
+            self.build().ml,
+            duration,
+            dt,
+            setpoint=self.setpoint,
+            disturbance=self.input_disturbance(),
+            **self.sampled(),
+        )
 
     def describe(self) -> dict[str, Any]:
         """The study's settings of this loop (``meta`` of the summary).
@@ -271,27 +264,13 @@ class ModelLoopSpec:
         list of (int, LoopSimulation)
             ``(index, run)`` for each index of *order* whose run does not diverge, in *order*.
         """
-        import dataclasses
-
-        ml, dist = self.build().ml, self.input_disturbance()
+        if not order:
+            return []
+        prep = self._prepared(duration, dt)  # compiled once for all the runs
         out = []
         for i in order:
-            one = dataclasses.replace(ml, p0=batch.parameters[i].copy())
             try:
-                if self.period is None:
-                    res = simulate_loop(one, duration, dt, setpoint=self.setpoint, disturbance=dist)
-                else:
-                    res = simulate_sampled_loop(
-                        one,
-                        duration,
-                        dt,
-                        self.period,
-                        method=self.method,
-                        form=self.form,
-                        delay_samples=self.delay_samples,
-                        setpoint=self.setpoint,
-                        disturbance=dist,
-                    )
+                res = prep.simulate(batch.parameters[i].copy())
             except DivergenceError:
                 continue
             out.append((i, res))

@@ -26,7 +26,6 @@ the margins tend to the continuous ones (the tests: 0.05° at T = 1e-5 s).
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,8 +37,8 @@ from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.models.robot_loops import pose_from_errors
 
 from .error_models import tracking_error_loop
-from .loops import _CHANNELS, ChannelLoop
-from .sampled_loop import SampledPoles, _verdict, discrete_channel
+from .loops import _CHANNELS, ChannelLoop, _channel_named, _eso_json
+from .sampled_loop import SampledPoles, _nyquist_grid, _outside_notes, _verdict, discrete_channel
 from .sampled_margins import zoh_matrices
 
 __all__ = ["SampledRobotLoop", "SampledRobotAnalysis", "sampled_robot_loop", "analyse_sampled_robot_loop"]
@@ -276,10 +275,7 @@ class SampledRobotAnalysis(SampledPoles):
         ChannelLoop
             The discrete loop ``L`` of channel *name* (``dt = T``) and its margins.
         """
-        for c in self.channels:
-            if c.channel == name:
-                return c
-        raise AnalysisError(f"no channel {name!r}; channels are {[c.channel for c in self.channels]}")
+        return _channel_named(self.channels, name)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form: the keys of the continuous robot analysis, plus ``closed_loop_poles_z`` and ``sampling``.
@@ -301,12 +297,7 @@ class SampledRobotAnalysis(SampledPoles):
             "closed_loop_poles_z": [[float(p.real), float(p.imag)] for p in self.poles_z],
             "coordinates": self.coordinates,
             "outer_loop": self.outer_loop,
-            "eso": {
-                "beta1": self.eso.beta1,
-                "beta2": self.eso.beta2,
-                "alpha": self.eso.alpha,
-                "delta": self.eso.delta,
-            },
+            "eso": _eso_json(self.eso),
             "v_ref": self.v_ref,
             "omega_ref": self.omega_ref,
             "states": list(self.state_names),
@@ -386,13 +377,7 @@ def analyse_sampled_robot_loop(
         coordinates=coordinates,
     )
     T = sl.period
-    nyq = math.pi / T
-    if omega is None:
-        grid = np.logspace(math.log10(min(1e-3, 1e-6 * nyq)), math.log10(nyq), 3000)
-    else:
-        grid = np.asarray(omega, dtype=float)
-        if grid.size == 0 or not np.all((grid > 0) & (grid <= nyq * (1 + 1e-12))):
-            raise AnalysisError(f"the frequency grid must lie in (0, pi/T = {nyq:.6g}] rad/s")
+    grid = _nyquist_grid(T, omega)
     verdict, reason, poles = _verdict(sl.A + sl.B @ sl.C, sl.state_names, T)
     chans = tuple(
         discrete_channel(name, T, *sl.channel_matrices(i), grid)
@@ -404,12 +389,7 @@ def analyse_sampled_robot_loop(
         if obs.is_stable
         else [f"the {obs.method} ESO is unstable (pole modulus {obs.spectral_radius:.4g})"]
     )
-    notes.extend(
-        f"L_{c.channel} has {c.open_loop_rhp_poles} open-loop pole(s) outside the unit circle: read PM/GM "
-        "with the Nyquist plot"
-        for c in chans
-        if c.open_loop_rhp_poles
-    )
+    notes.extend(_outside_notes(chans))
     return SampledRobotAnalysis(
         period=T,
         method=obs.method,
