@@ -16,7 +16,13 @@ from ..errors import AnalysisError
 from ..models.entry import ModelLoop
 from .model_options import DISCRETISATIONS, add_period_arguments, period_settings
 
-__all__ = ["add_sampled_arguments", "check_sampled_arguments", "sampled_loop", "add_sampling_parser"]
+__all__ = [
+    "add_sampled_arguments",
+    "channel_rows",
+    "check_sampled_arguments",
+    "sampled_loop",
+    "add_sampling_parser",
+]
 
 
 def _num(v: Any, digits: int = 4) -> str:
@@ -24,6 +30,33 @@ def _num(v: Any, digits: int = 4) -> str:
         return "inf"
     v = float(v)
     return "-" if math.isnan(v) else f"{v:.{digits}g}"
+
+
+def channel_rows(channels: Any, payload: dict[str, Any]) -> list[str]:
+    """The text table's rows of a sampled loop's channels (``analyse loop --period``).
+
+    Parameters
+    ----------
+    channels : sequence
+        The result's channels (their ``channel`` names, in order).
+    payload : dict
+        The report: ``payload["channels"][name]`` with the margins and
+        ``continuous_phase_margin_deg``.
+
+    Returns
+    -------
+    list of str
+        One row per channel: GM, PM, continuous PM, crossover, delay margin [ms], Ms, Mt.
+    """
+    rows = []
+    for c in channels:
+        d = payload["channels"][c.channel]
+        rows.append(
+            f"{c.channel:8s}  {_num(d['gain_margin']):<8s}  {_num(d['phase_margin_deg']):<8s}  "
+            f"{_num(d['continuous_phase_margin_deg']):<8s}  {_num(d['gain_crossover_rad_s']):<12s}  "
+            f"{_num(d['delay_margin_s'] * 1e3):<17s}  {_num(d['Ms']):<6s}  {_num(d['Mt'])}"
+        )
+    return rows
 
 
 def add_sampled_arguments(parser: argparse.ArgumentParser) -> None:
@@ -94,13 +127,7 @@ def sampled_loop(args: argparse.Namespace, ml: ModelLoop) -> None:
             f"observer {'stable' if res.observer_stable else 'UNSTABLE'}; min damping {res.min_damping:.4g}",
             "input     GM        PM [deg]  (cont.)   w_gc [rad/s]  delay margin [ms]  Ms      Mt",
         ]
-        for c in res.channels:
-            d = payload["channels"][c.channel]
-            rows.append(
-                f"{c.channel:8s}  {_num(d['gain_margin']):<8s}  {_num(d['phase_margin_deg']):<8s}  "
-                f"{_num(d['continuous_phase_margin_deg']):<8s}  {_num(d['gain_crossover_rad_s']):<12s}  "
-                f"{_num(d['delay_margin_s'] * 1e3):<17s}  {_num(d['Ms']):<6s}  {_num(d['Mt'])}"
-            )
+        rows.extend(channel_rows(res.channels, payload))
         rows.extend(f"note: {n}" for n in res.notes)
         return "\n".join(rows)
 

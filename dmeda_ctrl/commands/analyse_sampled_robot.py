@@ -11,7 +11,8 @@ import argparse
 from typing import Any
 
 from ..cli import emit
-from .analyse_sampled import _num
+from .analyse_sampled import channel_rows
+from .model_options import period_settings
 
 __all__ = ["sampled_robot_loop"]
 
@@ -38,8 +39,9 @@ def sampled_robot_loop(args: argparse.Namespace, config: Any, gains: Any) -> Non
         outer_loop=args.outer_loop,
         coordinates=args.coordinates,
     )
+    opts = period_settings(args)
     res = analyse_sampled_robot_loop(
-        args.period, args.method or "zoh", args.form or "predictive", args.delay_samples or 0, **common
+        args.period, opts["discretisation"], opts["form"], opts["delay_samples"], **common
     )
     cont = loop_analysis(**common)
     payload = res.to_dict()
@@ -60,13 +62,7 @@ def sampled_robot_loop(args: argparse.Namespace, config: Any, gains: Any) -> Non
             f"ESO {'stable' if res.observer_stable else 'UNSTABLE'}",
             "channel   GM        PM [deg]  (cont.)   w_gc [rad/s]  delay margin [ms]  Ms      Mt",
         ]
-        for c in res.channels:
-            d = payload["channels"][c.channel]
-            rows.append(
-                f"{c.channel:8s}  {_num(d['gain_margin']):<8s}  {_num(d['phase_margin_deg']):<8s}  "
-                f"{_num(d['continuous_phase_margin_deg']):<8s}  {_num(d['gain_crossover_rad_s']):<12s}  "
-                f"{_num(d['delay_margin_s'] * 1e3):<17s}  {_num(d['Ms']):<6s}  {_num(d['Mt'])}"
-            )
+        rows.extend(channel_rows(res.channels, payload))
         rows.extend(f"note: {n}" for n in payload["notes"])
         return "\n".join(rows)
 
