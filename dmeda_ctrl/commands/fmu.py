@@ -44,6 +44,7 @@ from .model_options import (
     controller_from_args,
     is_robot_args,
     model_from_args,
+    period_settings,
 )
 from .track_model import check_period_args
 
@@ -249,8 +250,8 @@ def _export(args: argparse.Namespace) -> int:
         ml = _plant_model(args) if kind == "plant" else model_from_args(args)
     period: dict[str, Any] = {}
     if args.period is not None:
-        period = {"period": args.period, "method": args.method or "zoh", "form": args.form or "predictive"}
-        period["delay_samples"] = args.delay_samples or 0
+        period = period_settings(args)  # the defaults of add_period_arguments applied
+        period["method"] = period.pop("discretisation")
     res = export_loop_fmu(
         ml,
         kind,
