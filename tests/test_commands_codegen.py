@@ -55,6 +55,19 @@ def test_the_robot_by_default(tmp_path, capsys):
     assert "LDLIBS = -lm" in (out / "Makefile").read_text()
 
 
+def test_the_robot_set_parameters_reach_the_code(tmp_path, capsys):
+    """--set mass=40 on the robot gives the C of a --config whose [robot] mass is 40 (it was ignored)."""
+    cfg = tmp_path / "heavy.toml"
+    cfg.write_text("[robot]\nmass = 40.0\n")
+    runs = {"default": [], "set": ["--set", "mass=40"], "config": ["--config", str(cfg)]}
+    code = {}
+    for name, extra in runs.items():
+        assert main(["codegen", "--period", "1e-3", "--out", str(tmp_path / name), *extra]) == 0
+        code[name] = (tmp_path / name / "ctrl.c").read_text()
+    capsys.readouterr()
+    assert code["set"] == code["config"] and code["set"] != code["default"]
+
+
 def test_a_model_closed_by_the_shared_options(tmp_path, capsys):
     """--model FILE.py:FUNC returning a model, closed by --output/--b0/--controller-bandwidth (the
     shared loader), gives the same C as the same loop returned by the file."""
@@ -87,6 +100,7 @@ def test_a_model_closed_by_the_shared_options(tmp_path, capsys):
         (["--model", f"{MODEL}:msd_loop", "--torque-limit", "3"], "--torque-limit is for the robot"),
         (["--u-max", "3"], "--u-max needs --model"),
         (["--model", "robot", "--u-max", "3"], "--u-max needs --model"),
+        (["--set", "nosuch=1"], "unknown parameter 'nosuch'"),
     ],
 )
 def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, extra, message):

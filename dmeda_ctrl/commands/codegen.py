@@ -37,6 +37,7 @@ from .model_options import (
     is_robot_args,
     model_from_args,
     period_settings,
+    robot_config,
 )
 
 HELP = "generate verified C99 code of a discrete controller (the robot's DME-DA, or any --model)"
@@ -103,7 +104,6 @@ def _controller(args: argparse.Namespace) -> Any:
     """The discrete controller the arguments describe (a --model loop, else the robot's)."""
     from ..models.discrete_control import discretise
     from ..models.discrete_robot import discretise_dme_da
-    from . import config_from_args
 
     opts = period_settings(args)
     method, form, delay = opts["discretisation"], opts["form"], opts["delay_samples"]
@@ -121,7 +121,7 @@ def _controller(args: argparse.Namespace) -> Any:
             args.period,
             method,
             form,
-            config=config_from_args(args),
+            config=robot_config(args),  # --config, --set on the robot's parameters
             torque_limit=args.torque_limit,
             delay_samples=delay,
         )
