@@ -191,6 +191,16 @@ def _md_rewrite(src, dst, old: bytes, new: bytes):
     return dst
 
 
+def test_simulate_csv_is_checked_before_the_run(cli, tmp_path):
+    """--csv naming a folder: exit 2 naming --csv before simulating (the run would time out, exit 1)."""
+    folder = tmp_path / "taken.csv"
+    folder.mkdir()
+    fmu = cache.reference_fmu("StateSpace", 3)
+    proc = cli("fmu", "simulate", str(fmu), "--duration", "1", "--timeout", "1e-6", "--csv", str(folder))
+    assert proc.returncode == 2 and "--csv" in proc.stderr and "is a folder" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and list(folder.iterdir()) == []
+
+
 def test_simulate_arrays_to_csv_and_json(cli, tmp_path):
     fmu = cache.reference_fmu("StateSpace", 3)
     csv = tmp_path / "ss.csv"

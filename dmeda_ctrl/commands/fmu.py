@@ -28,6 +28,7 @@ from typing import Any
 from ..cli import (
     ArgumentParser,
     _common_options,
+    add_output_file,
     emit,
     nonnegative_float,
     positive_float,
@@ -166,7 +167,9 @@ def _simulation_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--set", action="append", metavar="NAME=VALUE", help="start value (repeatable; arrays: 1,2,3)"
     )
-    p.add_argument("--csv", metavar="FILE", help="write the result table: .csv, .npz or .mat (by the suffix)")
+    add_output_file(
+        p, "--csv", metavar="FILE", help="write the result table: .csv, .npz or .mat (by the suffix)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     _cosim_arguments(sub, common)
 
