@@ -18,7 +18,8 @@ compiled and called through ctypes, and the loop closed sample by sample: FMPy s
 FMU over T with the command held (zero-order hold), ``drive_step`` computes the next command
 from the FMU's angle.  That run is compared with ``dmeda track --model … --period T --dt T/4``
 (:func:`~dmeda_ctrl.models.sampled_loop.simulate_sampled_loop`): the same RK4 at the same
-step on both sides, so they agree to rounding (≤ 1e-9 rad asserted).
+step on both sides, so they agree to rounding (angle, speed and current ≤ 1e-12 asserted by
+``tests/test_examples.py``).
 
 Run ``python examples/discrete_drive.py OUT_DIR``.
 """
