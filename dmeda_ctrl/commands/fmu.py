@@ -120,7 +120,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         p,
         "--kind controller: export the discrete controller (a --model ADRC loop's, or the robot's "
         "DME-DA) at sample period T [s], a Co-Simulation FMU whose communication step is T",
-        "with --period: the discretisation of the controller, zoh (default), tustin or euler",
+        True,
     )
     p.add_argument(
         "--fixed-step",
