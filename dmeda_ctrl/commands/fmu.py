@@ -41,13 +41,13 @@ from .model_options import (
     RobotOption,
     add_model_arguments,
     add_period_arguments,
+    check_period_args,
     check_robot_options,
     controller_from_args,
     is_robot_args,
     model_from_args,
     period_settings,
 )
-from .track_model import check_period_args
 
 HELP = "export the plant / closed loop as FMUs, validate, simulate and co-simulate them"
 
