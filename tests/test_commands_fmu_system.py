@@ -88,6 +88,11 @@ def test_unknown_formats_and_misplaced_options_exit_2_before_running(cli, tmp_pa
             ["--system", toml, "--out", str(tmp_path / "o"), "--csv", str(tmp_path / "o" / "r.csv")],
             "is inside --out",
         ),
+        # the plant mode's discrete controller: refused, not ignored, with --system
+        (["--system", toml, "--period", "0.01"], "--period applies to the plant mode"),
+        (["--system", toml, "--method", "tustin"], "--method applies to the plant mode"),
+        (["--system", toml, "--form", "current"], "--form applies to the plant mode"),
+        (["--system", toml, "--delay-samples", "0"], "--delay-samples applies to the plant mode"),
     ]:
         proc = cli("fmu", "cosim", *argv)
         assert proc.returncode == 2 and message in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr

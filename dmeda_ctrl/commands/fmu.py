@@ -423,9 +423,12 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
     from ..fmu.export import build_closed_loop
     from ..fmu.master import cosimulate
 
-    if args.system and args.period is not None:
-        raise FMUInputError("--period applies to the plant mode (dmeda fmu cosim FILE.fmu), not to --system")
     if args.system:
+        for flag in ("period", "method", "form", "delay_samples"):  # the plant mode's discrete controller
+            if getattr(args, flag) is not None:
+                raise FMUInputError(
+                    f"--{flag.replace('_', '-')} applies to the plant mode (dmeda fmu cosim FILE.fmu), not to --system"
+                )
         return run_system(args, config)
     if not args.fmu:
         raise FMUInputError("give a plant FMU or --system FILE")
