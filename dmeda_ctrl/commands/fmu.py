@@ -243,12 +243,10 @@ def _export(args: argparse.Namespace) -> int:
         reference=args.reference,
         disturbance=args.disturbance,
     )
-    if args.period is not None:
-        check_robot_options(args)
+    check_robot_options(args)  # --reference/--disturbance with another model (kind model: refused above)
     check_period_args(args)  # --method/--form/--delay-samples without --period; the period > 0
     if kind == "model":
         return _report_export(args, _export_as_it_is(args))
-    check_robot_options(args)
     if ml is None:
         ml = _plant_model(args) if kind == "plant" else model_from_args(args)
     period: dict[str, Any] = {}
