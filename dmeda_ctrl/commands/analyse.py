@@ -9,10 +9,10 @@ Sub-commands::
                             | --eso-bandwidth W] [--coordinates acceleration|torque] [--outer-loop] [--json]
     dmeda analyse loop      [--model M] --period T [--method zoh|tustin|euler] [--form predictive|current]
                             [--delay-samples N] [--json]            (the sampled loop; the robot's too)
-    dmeda analyse sampling  --model M [--periods LO:HI:N] [--method ...] [--form ...] [--delay-samples N]
-                            [--max-phase-loss DEG] [--figure FILE] [--json]
+    dmeda analyse sampling  [--model M] [--periods LO:HI:N] [--method ...] [--form ...] [--delay-samples N]
+                            [--max-phase-loss DEG] [--figure FILE] [--json]   (the robot's too)
 
-``loop`` and ``observer`` take the shared model options (:mod:`.model_options`):
+``loop``, ``observer`` and ``sampling`` take the shared model options (:mod:`.model_options`):
 ``--model robot`` (the default: the paper's robot; the options above are its options) or
 ``--model cartpole`` / ``--model FILE.py:FUNC`` with ``--set``, ``--output``, ``--b0``,
 ``--controller-bandwidth`` ..., ``--x0``, ``--u0``, ``--trim``.
