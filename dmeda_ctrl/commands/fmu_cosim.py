@@ -90,9 +90,10 @@ def compare_native(
 
         nat, stride = simulate(loop, duration, step, method="rk4"), 1
     else:
+        from ..fmu.sampled_block import steps_per_sample
         from ..models.sampled_robot import sampled_robot_result, simulate_sampled_robot
 
-        stride = int(round(ctrl.period / step))
+        stride = steps_per_sample(ctrl.period, step)  # communication steps per sample
         substeps = max(1, int(round(ctrl.period / (me_step or step))))
         run = simulate_sampled_robot(loop, ctrl, duration, substeps=substeps)
         nat = sampled_robot_result(loop, ctrl, run, {})
