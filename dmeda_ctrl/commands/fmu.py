@@ -28,6 +28,7 @@ from typing import Any
 from ..cli import (
     ArgumentParser,
     _common_options,
+    add_output_file,
     emit,
     nonnegative_float,
     positive_float,
@@ -40,12 +41,13 @@ from .model_options import (
     RobotOption,
     add_model_arguments,
     add_period_arguments,
+    check_period_args,
     check_robot_options,
     controller_from_args,
     is_robot_args,
     model_from_args,
+    period_settings,
 )
-from .track_model import check_period_args
 
 HELP = "export the plant / closed loop as FMUs, validate, simulate and co-simulate them"
 
@@ -118,7 +120,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         p,
         "--kind controller: export the discrete controller (a --model ADRC loop's, or the robot's "
         "DME-DA) at sample period T [s], a Co-Simulation FMU whose communication step is T",
-        "with --period: the discretisation of the controller, zoh (default), tustin or euler",
+        True,
     )
     p.add_argument(
         "--fixed-step",
@@ -165,7 +167,9 @@ def _simulation_arguments(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--set", action="append", metavar="NAME=VALUE", help="start value (repeatable; arrays: 1,2,3)"
     )
-    p.add_argument("--csv", metavar="FILE", help="write the result table: .csv, .npz or .mat (by the suffix)")
+    add_output_file(
+        p, "--csv", metavar="FILE", help="write the result table: .csv, .npz or .mat (by the suffix)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     _cosim_arguments(sub, common)
 
@@ -239,18 +243,16 @@ def _export(args: argparse.Namespace) -> int:
         reference=args.reference,
         disturbance=args.disturbance,
     )
-    if args.period is not None:
-        check_robot_options(args)
+    check_robot_options(args)  # --reference/--disturbance with another model (kind model: refused above)
     check_period_args(args)  # --method/--form/--delay-samples without --period; the period > 0
     if kind == "model":
         return _report_export(args, _export_as_it_is(args))
-    check_robot_options(args)
     if ml is None:
         ml = _plant_model(args) if kind == "plant" else model_from_args(args)
     period: dict[str, Any] = {}
     if args.period is not None:
-        period = {"period": args.period, "method": args.method or "zoh", "form": args.form or "predictive"}
-        period["delay_samples"] = args.delay_samples or 0
+        period = period_settings(args)  # the defaults of add_period_arguments applied
+        period["method"] = period.pop("discretisation")
     res = export_loop_fmu(
         ml,
         kind,
@@ -419,9 +421,12 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
     from ..fmu.export import build_closed_loop
     from ..fmu.master import cosimulate
 
-    if args.system and args.period is not None:
-        raise FMUInputError("--period applies to the plant mode (dmeda fmu cosim FILE.fmu), not to --system")
     if args.system:
+        for flag in ("period", "method", "form", "delay_samples"):  # the plant mode's discrete controller
+            if getattr(args, flag) is not None:
+                raise FMUInputError(
+                    f"--{flag.replace('_', '-')} applies to the plant mode (dmeda fmu cosim FILE.fmu), not to --system"
+                )
         return run_system(args, config)
     if not args.fmu:
         raise FMUInputError("give a plant FMU or --system FILE")
