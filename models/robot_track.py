@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from dmeda_ctrl.errors import ConfigError, DivergenceError
+from dmeda_ctrl.errors import ConfigError, DivergenceError, ModelError
 
 from .track_recipe import ROBOT_DURATION, TrackResult, failed_run
 
@@ -245,7 +245,8 @@ def robot_track(
     ------
     ConfigError, ModelError
         Bad times, reference, controller, disturbance, or more steps per sample than
-        :data:`MAX_ROBOT_SUBSTEPS`.
+        :data:`MAX_ROBOT_SUBSTEPS`; with *period*, options the discrete DME-DA does not model
+        (another controller, noise, a continuous delay, no ESO).
     LimitError
         More samples than the ``samples`` limit.
     """
@@ -289,6 +290,15 @@ def robot_track(
     )
     if period is None:
         return RobotTrack(loop, T, dt, method, seed, initial_offset, settings)
+    # what the discrete DME-DA does not model is refused, not dropped (the commands say so first)
+    for what, bad, why in (
+        (f"controller {controller!r}", controller != "dme-da", "the discrete controller is DME-DA"),
+        ("noise", options.noise > 0, "the discrete run has no measurement noise"),
+        ("delay", options.delay > 0, "model a computation delay with delay_samples"),
+        ("use_eso=False", not options.use_eso, "the discrete DME-DA always compensates with its ESO"),
+    ):
+        if bad:
+            raise ModelError(f"{what} is not an option of a sampled run (period {period:g} s): {why}")
     from .discrete_robot import discretise_dme_da
 
     settings.update(

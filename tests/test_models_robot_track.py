@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.config import ESOGains, default_config
-from dmeda_ctrl.errors import ConfigError, DivergenceError
+from dmeda_ctrl.errors import ConfigError, DivergenceError, ModelError
 from dmeda_ctrl.models.robot_track import RobotTrack, robot_track
 from dmeda_ctrl.models.simulation import simulate
 from dmeda_ctrl.models.track_recipe import ROBOT_DURATION, TrackResult
@@ -97,3 +97,22 @@ def test_robot_track_refuses_before_any_work():
     with pytest.raises(ConfigError, match="unknown disturbance .sqaure.; did you mean .square."):
         robot_track(default_config(), disturbance="sqaure", duration=1.0)
     assert robot_track(default_config(), "circle").duration == ROBOT_DURATION
+
+
+def test_a_sampled_run_refuses_what_the_discrete_dme_da_does_not_model():
+    """With a period, noise, a continuous delay, no ESO or another controller would be dropped
+    silently by the discrete run: the library refuses them, naming the option and why."""
+    cfg = default_config()
+    for kw, options, message in [
+        (
+            {"controller": "ga-smc"},
+            None,
+            r"controller 'ga-smc' is not an option of a sampled run \(period 0.01 s\)",
+        ),
+        ({}, ClosedLoopOptions(noise=0.05), "noise is not an option of a sampled run.*no measurement noise"),
+        ({}, ClosedLoopOptions(delay=0.01), "delay is not an option of a sampled run.*delay_samples"),
+        ({}, ClosedLoopOptions(use_eso=False), r"use_eso=False is not an option of a sampled run"),
+    ]:
+        with pytest.raises(ModelError, match=message):
+            robot_track(cfg, "line", duration=0.1, dt=2.5e-3, period=0.01, options=options, **kw)
+    assert robot_track(cfg, "line", duration=0.1, dt=2.5e-3, period=0.01).settings["period"] == 0.01
