@@ -188,6 +188,18 @@ class RobotTrack:
         return TrackResult(report, robot_summary, result)
 
 
+def _check_sampled_options(controller: str, options: Any, period: float) -> None:
+    """Refuse what the discrete DME-DA does not model, instead of dropping it (the commands say so first)."""
+    for what, bad, why in (
+        (f"controller {controller!r}", controller != "dme-da", "the discrete controller is DME-DA"),
+        ("noise", options.noise > 0, "the discrete run has no measurement noise"),
+        ("delay", options.delay > 0, "model a computation delay with delay_samples"),
+        ("use_eso=False", not options.use_eso, "the discrete DME-DA always compensates with its ESO"),
+    ):
+        if bad:
+            raise ModelError(f"{what} is not an option of a sampled run (period {period:g} s): {why}")
+
+
 def robot_track(
     config: Any,
     reference: str = "circle",
@@ -290,15 +302,7 @@ def robot_track(
     )
     if period is None:
         return RobotTrack(loop, T, dt, method, seed, initial_offset, settings)
-    # what the discrete DME-DA does not model is refused, not dropped (the commands say so first)
-    for what, bad, why in (
-        (f"controller {controller!r}", controller != "dme-da", "the discrete controller is DME-DA"),
-        ("noise", options.noise > 0, "the discrete run has no measurement noise"),
-        ("delay", options.delay > 0, "model a computation delay with delay_samples"),
-        ("use_eso=False", not options.use_eso, "the discrete DME-DA always compensates with its ESO"),
-    ):
-        if bad:
-            raise ModelError(f"{what} is not an option of a sampled run (period {period:g} s): {why}")
+    _check_sampled_options(controller, options, period)
     from .discrete_robot import discretise_dme_da
 
     settings.update(
