@@ -107,3 +107,21 @@ def test_a_cs_fmu_takes_the_shortened_last_step():
     assert short.time[-1] == fine.time[-1] == 1.0 and short.time.size == 5
     for n in _MEAS:
         assert short.outputs[f"plant.{n}"][-1] == pytest.approx(fine.outputs[f"plant.{n}"][-1], abs=1e-12)
+
+
+@pytest.mark.parametrize("coupling", ["zoh", "stage"])
+def test_a_run_an_fmu_stops_is_checked_for_non_finite_rows_up_to_the_stop(coupling):
+    """Stair (ME) terminates at t = 9 s; a native block turns NaN at t = 8.95 s, after the last
+    periodic check: the run is a divergence, not a stopped result holding NaN rows (under both
+    couplings; the stage loop returned the rows unchecked)."""
+    x, u, t, p = ca.SX.sym("x"), ca.SX.sym("u", 0), ca.SX.sym("t"), ca.SX.sym("p", 0)
+    f = ca.Function("g", [x, u, t, p], [ca.sqrt(8.95 - t), ca.SX(0)])
+    g = NativeBlock("g", f, inputs=[], outputs=["y"], states=["x"], x0=[0.0])
+    stair = FMUBlock("m", cache.reference_fmu("Stair", 2), interface="ME")
+    # the first NaN row is t = 8.95 or 8.96 s: the couplings round t_k = t0 + k h differently
+    message = r"diverged at t = 8\.9[56] s: non-finite value of g:y"
+    with (
+        System([stair, g], options=SystemOptions(coupling=coupling)) as system,
+        pytest.raises(DivergenceError, match=message),
+    ):
+        system.run(12.0, 0.01)

@@ -378,6 +378,7 @@ def _loop_stage(
                 wall_check(wall, o.timeout, t + plan.h)
                 on_rows(k + 1)
     except FMUStop as stop:
+        check(last)  # the rows since the last check, as the zoh loops do: a stop is no pass for NaN
         return last, _stop(stop), time.perf_counter() - started
     check(plan.n)
     return plan.n, None, time.perf_counter() - started
