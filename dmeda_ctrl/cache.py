@@ -12,7 +12,10 @@ Everything the toolbox caches at run time lives in subfolders of :func:`cache_ro
     first import of numba sets ``NUMBA_CACHE_DIR`` to this folder unless the user has set it,
     so numba no longer writes beside the installed sources;
 ``reference-fmus``
-    the Modelica Reference FMUs built for the co-simulation tests and benchmarks.
+    the Modelica Reference FMUs built for the co-simulation tests and benchmarks;
+``fmu-helpers``
+    the co-simulation's compiled C helpers (the stepping loop, the CSV formatter:
+    :mod:`dmeda_ctrl.fmu.helper_cache`), named ``<helper>_<24 hex digits>.so``.
 
 The root is ``$DMEDA_CACHE_DIR`` if set (it must be a folder, or not exist yet), else
 ``$XDG_CACHE_HOME/dmeda_ctrl``, else ``~/.cache/dmeda_ctrl``, else (no home, or one that
@@ -22,11 +25,11 @@ warning.  A folder :func:`cache_dir` creates (the root, a kind's folder) gets a
 existed before (``DMEDA_CACHE_DIR=~/mydocs``) is never tagged.  Importing the package
 touches no file.
 
-:func:`clear_cache` deletes only what the toolbox wrote: in ``casadi`` the libraries named
-as above, in ``numba`` the index and data files numba wrote for the toolbox's own kernels
-(the subfolder numba names after the planners' source folder — another project's kernels
-cached in the same folder stay), and the whole content of a folder that :func:`cache_dir`
-created (it carries a ``CACHEDIR.TAG``).  Anything else a user put there is left alone.
+:func:`clear_cache` deletes only what the toolbox wrote: in ``casadi`` and ``fmu-helpers``
+the libraries named as above, in ``numba`` the index and data files numba wrote for the
+toolbox's own kernels (the subfolder numba names after the planners' source folder — another
+project's kernels cached in the same folder stay), and the whole content of a folder that
+:func:`cache_dir` created (it carries a ``CACHEDIR.TAG``).  Anything else a user put there is left alone.
 ``dmeda cache info|clear`` is the command-line front end.
 """
 
@@ -68,7 +71,7 @@ __all__ = [
 ]
 
 #: The subfolders of the cache root, one per kind of cached artefact.
-CACHE_KINDS: tuple[str, ...] = ("casadi", "numba", "reference-fmus")
+CACHE_KINDS: tuple[str, ...] = ("casadi", "numba", "reference-fmus", "fmu-helpers")
 #: Default cap of the ``casadi`` folder (``$DMEDA_CACHE_MAX_BYTES`` overrides it).
 DEFAULT_MAX_BYTES = 500 * 2**20
 #: Kinds whose size is capped by :func:`enforce_size_limit`.
@@ -84,7 +87,10 @@ _TAG = (
 _OWNED_FILES = {
     "casadi": re.compile(r".+_[rc]?[0-9a-f]{24}\.(so|dylib|dll)"),  # models.compiled._library_path
     "numba": re.compile(r".+\.(nbi|nbc)"),
+    "fmu-helpers": re.compile(r"[a-z0-9_]+_[0-9a-f]{24}\.so"),  # fmu.helper_cache.entry_name
 }
+#: Kinds whose compilations leave private ``.build_*`` folders when interrupted.
+_BUILDING_KINDS: tuple[str, ...] = ("casadi", "fmu-helpers")
 #: The packages whose numba kernels (``njit(cache=True)``) the toolbox caches.
 _NUMBA_PACKAGES: tuple[str, ...] = ("dmeda_ctrl.planners",)
 #: Leftover private build folders of an interrupted compilation (removed after an hour).
@@ -545,7 +551,7 @@ def clear_cache(kinds: Sequence[str] | None = None) -> ClearResult:
                 continue
             count += 1
             size += n
-        if kind == "casadi":
+        if kind in _BUILDING_KINDS:
             _remove_stale_builds(folder)
         if folder.is_dir():
             _remove_empty_dirs(folder)

@@ -2,7 +2,8 @@
 
 Examples::
 
-    dmeda cache info                 # root, files and size per kind (casadi, numba, reference-fmus)
+    dmeda cache info                 # root, files and size per kind (casadi, numba, reference-fmus,
+                                     # fmu-helpers)
     dmeda cache info --json
     dmeda cache clear                # delete every cached file the toolbox wrote
     dmeda cache clear --kind casadi  # only the compiled CasADi libraries

@@ -12,8 +12,6 @@ headers shipped with FMPy.  The archive is written atomically and checked with
 
 from __future__ import annotations
 
-import atexit
-import ctypes
 import os
 import shutil
 import subprocess
@@ -38,6 +36,7 @@ from .description import (
     interface_name,
     model_description_xml,
 )
+from .helper_cache import load_helper
 from .spec import ModelSpec
 
 __all__ = [
@@ -404,11 +403,15 @@ def compile_library(main: Path, output: Path) -> Path:
 
 
 def helper_library(source: str, what: str, headers: Mapping[str, str] | None = None) -> Any:
-    """A C helper of the co-simulation side (``c/<source>``), compiled into a temporary folder.
+    """A C helper of the co-simulation side (``c/<source>``), compiled once and cached on disk.
 
-    The folder is removed when the process exits.  Any failure is returned as its reason,
-    for the caller's Python fallback (the stepping loop of :mod:`.cloop`, the CSV formatter
-    of :mod:`.csvwrite`); the caller caches the result (once per process).
+    The library is kept in the toolbox's user cache (:mod:`.helper_cache`: keyed by the
+    source, the headers, the compiler and its version, the flags and the platform), so a new
+    process loads it without compiling; with ``DMEDA_FMU_HELPER_CACHE=0``, or when the cache
+    folder cannot be written, it is compiled into a temporary folder removed when the process
+    exits.  Any failure is returned as its reason, for the caller's Python fallback (the
+    stepping loop of :mod:`.cloop`, the CSV formatter of :mod:`.csvwrite`); the caller keeps
+    the result (once per process).
 
     Parameters
     ----------
@@ -430,21 +433,7 @@ def helper_library(source: str, what: str, headers: Mapping[str, str] | None = N
         cc = find_compiler()
     except Exception as exc:  # noqa: BLE001 - any missing compiler: the caller's Python fallback runs
         return f"no C compiler ({exc})"
-    stem = Path(source).stem
-    folder = Path(tempfile.mkdtemp(prefix=f"dmeda_{stem}_"))
-    atexit.register(shutil.rmtree, folder, True)
-    for name, text in (headers or {}).items():
-        (folder / name).write_text(text)
-    include = ["-I", str(folder)] if headers else []
-    out = folder / f"{stem}.so"
-    cmd = [cc, "-shared", "-fPIC", "-O2", *include, str(_C_DIR / source), "-o", str(out)]
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        return f"the C compiler could not be run ({exc})"
-    if proc.returncode != 0:
-        return f"compiling {what} failed: {proc.stderr.strip()[:200]}"
-    return ctypes.CDLL(str(out))
+    return load_helper(cc, source, what, headers)
 
 
 def _first_error(stderr: str) -> str:

@@ -1,0 +1,243 @@
+"""On-disk cache of the co-simulation's compiled C helpers (the stepping loop, the CSV formatter).
+
+:func:`dmeda_ctrl.fmu.build.helper_library` compiles ``c/<source>`` with its generated headers
+into a shared library and loads it with :mod:`ctypes`.  Compiled once, the library is kept in
+the ``fmu-helpers`` folder of the toolbox's user cache (:func:`dmeda_ctrl.cache.cache_dir`:
+``$DMEDA_CACHE_DIR/fmu-helpers``, else ``$XDG_CACHE_HOME/dmeda_ctrl/fmu-helpers``, default
+``~/.cache/dmeda_ctrl/fmu-helpers``), so the next process loads it without running the
+compiler.
+
+The entry is ``<stem>_<24 hex digits>.so``, the digits a SHA-256 of everything the library is
+made of: the source's name and text (and of any ``c/`` file it includes by quotes), every
+generated header's name and text, the compiler's path and its ``--version`` output, the
+flags and the platform (operating system, machine, pointer size).  The package version is
+not part of the key: the sources are.
+
+Concurrent builders are safe: each compiles in a private ``.build_*`` folder inside the cache
+folder and renames the library onto the entry (:func:`os.replace`, atomic), so no process
+ever loads a half-written file; two builders of one entry both end with a valid library.  An
+entry that cannot be loaded (truncated, corrupt) is rebuilt over.  Only the toolbox's own
+names are ever replaced or removed (``dmeda cache clear --kind fmu-helpers``).
+
+``DMEDA_FMU_HELPER_CACHE=0`` switches the cache off; then, as when the cache folder cannot be
+created or written (a read-only home, a bad ``$DMEDA_CACHE_DIR``), the library is compiled
+into a temporary folder removed when the process exits (a debug-level log record says why).
+"""
+
+from __future__ import annotations
+
+import atexit
+import ctypes
+import functools
+import hashlib
+import logging
+import os
+import platform
+import re
+import shutil
+import struct
+import subprocess
+import sys
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from dmeda_ctrl import cache
+from dmeda_ctrl.errors import ConfigError
+
+__all__ = [
+    "CACHE_KIND",
+    "SWITCH",
+    "FLAGS",
+    "cache_enabled",
+    "compiler_identity",
+    "entry_name",
+    "load_helper",
+]
+
+#: The folder of the user cache the helpers live in (:data:`dmeda_ctrl.cache.CACHE_KINDS`).
+CACHE_KIND = "fmu-helpers"
+#: Environment variable that switches the cache off when ``0``.
+SWITCH = "DMEDA_FMU_HELPER_CACHE"
+#: Compiler flags of every helper (part of the key).
+FLAGS: tuple[str, ...] = ("-shared", "-fPIC", "-O2")
+
+_C_DIR = Path(__file__).with_name("c")
+_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.MULTILINE)
+_LOG = logging.getLogger(__name__)
+
+
+def cache_enabled() -> bool:
+    """Whether compiled helpers are cached on disk (``$DMEDA_FMU_HELPER_CACHE`` is not ``0``).
+
+    Returns
+    -------
+    bool
+        False when the variable is ``0`` (compile into a temporary folder, as without a cache).
+    """
+    return os.environ.get(SWITCH, "1").strip() != "0"
+
+
+@functools.cache
+def compiler_identity(cc: str) -> str:
+    """The compiler's resolved path and its ``--version`` output (once per process and path).
+
+    Parameters
+    ----------
+    cc : str
+        The compiler as found (:func:`dmeda_ctrl.fmu.build.find_compiler`).
+
+    Returns
+    -------
+    str
+        Text that changes when the compiler does (an unrunnable compiler gives its error, the
+        build then reports it).
+    """
+    try:
+        proc = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=60)
+        said = f"{proc.returncode}\n{proc.stdout}{proc.stderr}"
+    except (OSError, subprocess.SubprocessError) as exc:
+        said = f"not runnable: {exc}"
+    return f"{os.path.realpath(cc)}\n{said}"
+
+
+def _key(cc: str, source: str, text: str, headers: Mapping[str, str]) -> str:
+    parts = [source, text]
+    for name in sorted(set(_INCLUDE.findall(text)) - set(headers)):
+        beside = _C_DIR / name  # a quoted include found beside the source
+        parts += [name, beside.read_text(encoding="utf-8") if beside.is_file() else ""]
+    for name in sorted(headers):
+        parts += [name, headers[name]]
+    parts += [compiler_identity(cc), *FLAGS]
+    parts += [sys.platform, platform.machine(), str(struct.calcsize("P"))]
+    return hashlib.sha256("\0".join(parts).encode()).hexdigest()[:24]
+
+
+def entry_name(cc: str, source: str, headers: Mapping[str, str] | None = None) -> str:
+    """The cache entry's file name of helper *source* built by *cc* with *headers*.
+
+    Parameters
+    ----------
+    cc : str
+        The compiler.
+    source : str
+        File name in the package's ``c/`` folder.
+    headers : mapping, optional
+        File name -> text of the generated headers.
+
+    Returns
+    -------
+    str
+        ``<stem>_<24 hex digits>.so``.
+    """
+    text = (_C_DIR / source).read_text(encoding="utf-8")
+    return f"{Path(source).stem}_{_key(cc, source, text, headers or {})}.so"
+
+
+def _compile(
+    cc: str, source: str, what: str, folder: Path, out: Path, headers: Mapping[str, str]
+) -> str | None:
+    """Write *headers* into *folder* and compile ``c/<source>`` into *out*; the failure's reason."""
+    for name, text in headers.items():
+        (folder / name).write_text(text)
+    include: Sequence[str] = ["-I", str(folder)] if headers else []
+    cmd = [cc, *FLAGS, *include, str(_C_DIR / source), "-o", str(out)]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"the C compiler could not be run ({exc})"
+    if proc.returncode != 0:
+        return f"compiling {what} failed: {proc.stderr.strip()[:200]}"
+    return None
+
+
+def _temporary(cc: str, source: str, what: str, headers: Mapping[str, str]) -> Any:
+    """Compile into a temporary folder removed at exit (no cache), load; the library or why not."""
+    folder = Path(tempfile.mkdtemp(prefix=f"dmeda_{Path(source).stem}_"))
+    atexit.register(shutil.rmtree, folder, True)
+    out = folder / f"{Path(source).stem}.so"
+    error = _compile(cc, source, what, folder, out, headers)
+    return error if error is not None else _load(out, what)
+
+
+def _load(path: Path, what: str) -> Any:
+    try:
+        return ctypes.CDLL(str(path))
+    except OSError as exc:
+        return f"loading {what} failed: {exc}"
+
+
+class _Unwritable(Exception):
+    """The cache folder refused a write (the caller compiles into a temporary folder)."""
+
+
+def _build_entry(cc: str, source: str, what: str, target: Path, headers: Mapping[str, str]) -> str | None:
+    """Compile in a private folder beside *target*, rename onto it; the failure's reason."""
+    try:
+        build = Path(tempfile.mkdtemp(dir=target.parent, prefix=".build_"))
+    except OSError as exc:
+        raise _Unwritable(str(exc)) from exc
+    try:
+        try:
+            error = _compile(cc, source, what, build, build / target.name, headers)
+        except OSError as exc:  # a header could not be written
+            raise _Unwritable(str(exc)) from exc
+        if error is not None:
+            return error
+        try:
+            os.replace(build / target.name, target)
+        except OSError as exc:
+            raise _Unwritable(str(exc)) from exc
+    finally:
+        shutil.rmtree(build, ignore_errors=True)
+    return None
+
+
+def _cached(cc: str, source: str, what: str, headers: Mapping[str, str]) -> Any:
+    """The library from the cache (built into it when missing or unloadable), or why not."""
+    try:
+        target = cache.cache_dir(CACHE_KIND) / entry_name(cc, source, headers)
+    except (ConfigError, OSError) as exc:
+        _LOG.debug("fmu helper cache unusable (%s): compiling %s into a temporary folder", exc, what)
+        return _temporary(cc, source, what, headers)
+    if target.is_file():
+        try:
+            return ctypes.CDLL(str(target))
+        except OSError as exc:  # truncated or corrupt: rebuilt over
+            _LOG.debug("cached %s cannot be loaded (%s): rebuilding it", target, exc)
+    try:
+        error = _build_entry(cc, source, what, target, headers)
+    except _Unwritable as exc:
+        _LOG.debug(
+            "fmu helper cache %s not writable (%s): compiling into a temporary folder", target.parent, exc
+        )
+        return _temporary(cc, source, what, headers)
+    return error if error is not None else _load(target, what)
+
+
+def load_helper(cc: str, source: str, what: str, headers: Mapping[str, str] | None = None) -> Any:
+    """Compile (or find in the cache) and load helper ``c/<source>``.
+
+    Parameters
+    ----------
+    cc : str
+        The C compiler.
+    source : str
+        File name in the package's ``c/`` folder.
+    what : str
+        What it is, for the reason (``"the loop"``).
+    headers : mapping, optional
+        File name -> text of generated headers written beside the library (and on its
+        include path); part of the cache key.
+
+    Returns
+    -------
+    ctypes.CDLL or str
+        The loaded library, or why it is unavailable (the compiler could not be run, its
+        first 200 characters of errors, the built library could not be loaded).
+    """
+    chosen = dict(headers or {})
+    if not cache_enabled():
+        return _temporary(cc, source, what, chosen)
+    return _cached(cc, source, what, chosen)
