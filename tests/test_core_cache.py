@@ -274,3 +274,30 @@ def test_compile_cache_lives_in_the_root_and_is_capped(root: Path, monkeypatch: 
     assert float(second.function(2.0)) == 6.0
     again = compiled.compile_function(ca.Function("cap_test_b", [x], [x * 3]))
     assert again.cached and again.path == second.path
+
+
+def test_the_fmu_helpers_are_counted_and_cleared_by_their_names(root: Path) -> None:
+    """fmu.helper_cache's entries (and its stale private build folders) are the toolbox's; a
+    user's file in the same folder is not."""
+    from dmeda_ctrl.fmu import helper_cache
+
+    folder = cache.cache_dir("fmu-helpers")
+    names = [
+        helper_cache.entry_name("gcc", "cloop.c"),
+        helper_cache.entry_name("gcc", "cloop.c", {"a.h": "x"}),
+    ]
+    for name in names:
+        (folder / name).write_bytes(b"\0" * 10)
+    mine = folder / "my_helper.so"
+    mine.write_text("keep")
+    stale, fresh = folder / ".build_stale", folder / ".build_fresh"  # interrupted builds
+    for build in (stale, fresh):
+        build.mkdir()
+        (build / names[0]).write_bytes(b"\0")
+    old = time.time() - 2 * 3600
+    os.utime(stale, (old, old))
+    by = {e.kind: e for e in cache.cache_info().entries}
+    assert (by["fmu-helpers"].files, by["fmu-helpers"].bytes) == (2, 20)
+    res = cache.clear_cache(["fmu-helpers"])
+    assert (res.files, res.bytes) == (2, 20) and mine.read_text() == "keep"
+    assert not stale.exists() and fresh.is_dir()  # a build under way is not removed

@@ -4,11 +4,20 @@ Two small FMUs of a damped oscillator are built once for the module (FMI 3 CS wi
 sources, FMI 2 ME without sources and unvalidated) and simulated with FMPy against
 closed-form / native references; the argument normalisation, the compiler and header
 look-ups and the validation failure path are exact unit tests (the last without a C build).
+The on-disk cache of the C helpers (``fmu/helper_cache.py``) is tested with a compiler wrapper
+that logs its compilations: a new process loads the entry without compiling, two processes
+building at once both load a valid library, a changed header is a new entry, a corrupt entry
+is rebuilt, an unusable cache and the switch-off compile into a temporary folder.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
+import shutil
+import subprocess
+import sys
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -18,7 +27,7 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.errors import FMUError, FMUInputError
-from dmeda_ctrl.fmu import build
+from dmeda_ctrl.fmu import build, helper_cache
 from dmeda_ctrl.fmu.build import (
     export_spec,
     fmi_version,
@@ -473,7 +482,7 @@ def test_a_failed_link_names_the_linker_s_own_message(tmp_path):
     )
 
 
-def test_helper_library_compiles_with_its_headers_or_says_why_not(monkeypatch, tmp_path):
+def test_helper_library_compiles_with_its_headers_or_says_why_not(monkeypatch, tmp_path, cache_root):
     """The C helpers of the co-simulation side (the compiled loop, the CSV formatter)."""
     header = {"csvfmt_pow10.h": "static const int CP_E[1] = {0};\n#error from the header\n"}
     said = build.helper_library("csvfmt.c", "the formatter", header)  # the header is included
@@ -485,3 +494,132 @@ def test_helper_library_compiles_with_its_headers_or_says_why_not(monkeypatch, t
     monkeypatch.setenv("PATH", str(tmp_path))  # an empty folder: no compiler
     monkeypatch.delenv("CC", raising=False)
     assert build.helper_library("cloop.c", "the loop").startswith("no C compiler (no C compiler found")
+
+
+def _logging_compiler(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """CC = a wrapper of the real compiler that appends a line to the returned log per compilation."""
+    real = build.find_compiler()
+    log = tmp_path / "compilations.log"
+    wrapper = tmp_path / "cc-wrapper"
+    wrapper.write_text(
+        f'#!/bin/sh\ncase " $* " in *" -shared "*) echo "$$" >> "{log}";; esac\nexec "{real}" "$@"\n'
+    )
+    wrapper.chmod(0o755)
+    monkeypatch.setenv("CC", str(wrapper))
+    monkeypatch.delenv(helper_cache.SWITCH, raising=False)
+    return log
+
+
+def _compilations(log: Path) -> int:
+    return len(log.read_text().splitlines()) if log.exists() else 0
+
+
+def _entries(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.endswith(".so")) if folder.is_dir() else []
+
+
+_LOAD_LOOP = (
+    "from dmeda_ctrl.fmu import build; lib = build.helper_library('cloop.c', 'the loop'); "
+    "print(lib if isinstance(lib, str) else lib._name); lib.dmeda_cloop_run"
+)
+
+
+def test_helper_cache_a_new_process_loads_the_entry_without_compiling(monkeypatch, tmp_path, cache_root):
+    log = _logging_compiler(tmp_path, monkeypatch)
+    lib = build.helper_library("cloop.c", "the loop")
+    folder = cache_root / helper_cache.CACHE_KIND
+    entry = folder / helper_cache.entry_name(os.environ["CC"], "cloop.c")
+    assert not isinstance(lib, str) and lib._name == str(entry) and hasattr(lib, "dmeda_cloop_run")
+    assert _compilations(log) == 1 and _entries(folder) == [entry.name]
+    mtime = entry.stat().st_mtime_ns
+    done = subprocess.run([sys.executable, "-c", _LOAD_LOOP], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == str(entry)
+    assert _compilations(log) == 1 and entry.stat().st_mtime_ns == mtime  # not compiled, not rewritten
+    assert not [p for p in folder.iterdir() if p.name.startswith(".build_")]
+
+
+def test_helper_cache_two_processes_building_at_once_both_load_a_valid_library(
+    monkeypatch, tmp_path, cache_root
+):
+    """As two pytest-xdist workers: each compiles in its own .build_ folder and renames onto the
+    entry (whichever lands last is complete); neither loads a half-written file."""
+    _logging_compiler(tmp_path, monkeypatch)
+    cmd = [sys.executable, "-c", _LOAD_LOOP]
+    procs = [
+        subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)
+    ]
+    outs = [p.communicate(timeout=120) for p in procs]
+    folder = cache_root / helper_cache.CACHE_KIND
+    entry = folder / helper_cache.entry_name(os.environ["CC"], "cloop.c")
+    for proc, (out, err) in zip(procs, outs, strict=True):
+        assert proc.returncode == 0, err
+        assert out.strip() == str(entry)
+    assert _entries(folder) == [entry.name]
+    assert not [p for p in folder.iterdir() if p.name.startswith(".build_")]
+    assert hasattr(ctypes.CDLL(str(entry)), "dmeda_cloop_run")
+
+
+def test_helper_cache_a_changed_header_is_a_new_entry(monkeypatch, tmp_path, cache_root):
+    log = _logging_compiler(tmp_path, monkeypatch)
+    folder = cache_root / helper_cache.CACHE_KIND
+    libs = [build.helper_library("cloop.c", "the loop", {"extra.h": f"/* {k} */\n"}) for k in ("a", "b", "a")]
+    names = [Path(lib._name).name for lib in libs]
+    assert names[0] != names[1] and names[2] == names[0] and _entries(folder) == sorted(names[:2])
+    assert _compilations(log) == 2  # the third call found the first entry
+    cc = os.environ["CC"]
+    assert helper_cache.entry_name(cc, "cloop.c", {"extra.h": "/* a */\n"}) == names[0]
+    assert helper_cache.entry_name(cc, "cloop.c") not in names  # no header: a third key
+
+
+def test_helper_cache_rebuilds_a_corrupt_entry(monkeypatch, tmp_path, cache_root):
+    log = _logging_compiler(tmp_path, monkeypatch)
+    folder = cache_root / helper_cache.CACHE_KIND
+    folder.mkdir(parents=True)
+    entry = folder / helper_cache.entry_name(os.environ["CC"], "cloop.c")
+    entry.write_bytes(b"\x7fELF truncated")  # as a build killed mid-write by a tool outside ours
+    mine = folder / "notes.so"  # not a name the toolbox writes
+    mine.write_bytes(b"keep")
+    lib = build.helper_library("cloop.c", "the loop")
+    assert not isinstance(lib, str) and lib._name == str(entry) and hasattr(lib, "dmeda_cloop_run")
+    assert _compilations(log) == 1 and entry.read_bytes()[:4] == b"\x7fELF" and entry.stat().st_size > 1000
+    assert mine.read_bytes() == b"keep"
+
+
+def test_helper_cache_unusable_folder_compiles_into_a_temporary_folder(monkeypatch, tmp_path, cache_root):
+    """A cache folder that refuses writes (root ignores chmod, so mkdtemp in it is refused
+    here) and a DMEDA_CACHE_DIR naming a file: today's temporary folder, no error."""
+    log = _logging_compiler(tmp_path, monkeypatch)
+    folder = cache_root / helper_cache.CACHE_KIND
+    real_mkdtemp = tempfile.mkdtemp
+
+    def refuse_in_cache(*args, **kwargs):
+        if kwargs.get("dir") is not None:
+            raise PermissionError(13, "Permission denied", str(kwargs["dir"]))
+        return real_mkdtemp(*args, **kwargs)
+
+    monkeypatch.setattr(helper_cache.tempfile, "mkdtemp", refuse_in_cache)
+    lib = build.helper_library("cloop.c", "the loop")
+    assert not isinstance(lib, str) and hasattr(lib, "dmeda_cloop_run")
+    assert Path(lib._name).parent.parent == Path(tempfile.gettempdir()) and _entries(folder) == []
+    monkeypatch.undo()
+    _logging_compiler(tmp_path, monkeypatch)
+    a_file = tmp_path / "a-file"
+    a_file.write_text("mine")
+    monkeypatch.setenv("DMEDA_CACHE_DIR", str(a_file))
+    lib = build.helper_library("cloop.c", "the loop")
+    assert not isinstance(lib, str) and hasattr(lib, "dmeda_cloop_run")
+    assert Path(lib._name).parent.parent == Path(tempfile.gettempdir()) and a_file.read_text() == "mine"
+    assert _compilations(log) == 2
+
+
+def test_helper_cache_switched_off_compiles_into_a_temporary_folder(monkeypatch, tmp_path, cache_root):
+    log = _logging_compiler(tmp_path, monkeypatch)
+    monkeypatch.setenv(helper_cache.SWITCH, "0")
+    assert not helper_cache.cache_enabled()
+    libs = [build.helper_library("cloop.c", "the loop") for _ in range(2)]
+    folders = {Path(lib._name).parent for lib in libs}
+    assert len(folders) == 2 and all(f.parent == Path(tempfile.gettempdir()) for f in folders)
+    assert _compilations(log) == 2 and not cache_root.exists()
+    for folder in folders:  # removed at exit (atexit); here by hand
+        shutil.rmtree(folder)

@@ -427,7 +427,7 @@ def helper_library(source: str, what: str, headers: Mapping[str, str] | None = N
     -------
     ctypes.CDLL or str
         The loaded library, or why it is unavailable (no C compiler, the compiler could not
-        be run, its first 200 characters of errors).
+        be run, its first error line).
     """
     try:
         cc = find_compiler()

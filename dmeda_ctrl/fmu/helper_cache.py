@@ -148,7 +148,9 @@ def _compile(
     except (OSError, subprocess.TimeoutExpired) as exc:
         return f"the C compiler could not be run ({exc})"
     if proc.returncode != 0:
-        return f"compiling {what} failed: {proc.stderr.strip()[:200]}"
+        said = proc.stderr.replace(f"{folder}{os.sep}", "").strip()  # the headers by name alone
+        first = next((line for line in said.splitlines() if "error" in line), said)
+        return f"compiling {what} failed: {first[:200]}"
     return None
 
 
@@ -235,7 +237,7 @@ def load_helper(cc: str, source: str, what: str, headers: Mapping[str, str] | No
     -------
     ctypes.CDLL or str
         The loaded library, or why it is unavailable (the compiler could not be run, its
-        first 200 characters of errors, the built library could not be loaded).
+        first error line, the built library could not be loaded).
     """
     chosen = dict(headers or {})
     if not cache_enabled():
