@@ -4,8 +4,9 @@ Where every block is an FMI 2 Co-Simulation FMU exchanging Real/Integer values, 
 :mod:`.runner`'s zero-order-hold loop is a fixed program — connection copies,
 ``fmi2Set/GetReal`` (``Integer``) on the prepared buffers, the record copies, ``fmi2DoStep``
 and the reads after it (Gauss–Seidel: each FMU's input copies and sets just before its step). :class:`CompiledLoop` hands that program (the FMUs' own C function pointers and the
-NumPy/ctypes arrays' addresses) to a small C loop (``c/cloop.c``, compiled once per process
-with the C compiler of :func:`~dmeda_ctrl.fmu.build.find_compiler`), which runs a chunk of
+NumPy/ctypes arrays' addresses) to a small C loop (``c/cloop.c``, compiled with the C compiler
+of :func:`~dmeda_ctrl.fmu.build.find_compiler` once and kept in the user cache,
+:mod:`.helper_cache`), which runs a chunk of
 steps without returning to Python: the same calls in the same order, so the same numbers.
 A failing call returns to Python, which raises what the Python loop raises. Without a C
 compiler (or with ``DMEDA_FMU_COMPILED_LOOP=0``) the runner keeps its Python loop.
@@ -44,7 +45,7 @@ class _Op(ctypes.Structure):
 
 @functools.cache
 def _library() -> Any:
-    """The compiled loop (once per process), or the reason it is unavailable (a str)."""
+    """The compiled loop (loaded once per process), or the reason it is unavailable (a str)."""
     from .build import helper_library
 
     lib = helper_library("cloop.c", "the loop")
