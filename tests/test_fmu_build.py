@@ -13,6 +13,7 @@ is rebuilt, an unusable cache and the switch-off compile into a temporary folder
 from __future__ import annotations
 
 import ctypes
+import logging
 import os
 import shutil
 import subprocess
@@ -586,7 +587,9 @@ def test_helper_cache_rebuilds_a_corrupt_entry(monkeypatch, tmp_path, cache_root
     assert mine.read_bytes() == b"keep"
 
 
-def test_helper_cache_unusable_folder_compiles_into_a_temporary_folder(monkeypatch, tmp_path, cache_root):
+def test_helper_cache_unusable_folder_compiles_into_a_temporary_folder(
+    monkeypatch, tmp_path, cache_root, caplog
+):
     """A cache folder that refuses writes (root ignores chmod, so mkdtemp in it is refused
     here) and a DMEDA_CACHE_DIR naming a file: today's temporary folder, no error."""
     log = _logging_compiler(tmp_path, monkeypatch)
@@ -599,9 +602,11 @@ def test_helper_cache_unusable_folder_compiles_into_a_temporary_folder(monkeypat
         return real_mkdtemp(*args, **kwargs)
 
     monkeypatch.setattr(helper_cache.tempfile, "mkdtemp", refuse_in_cache)
+    caplog.set_level(logging.DEBUG, logger=helper_cache.__name__)
     lib = build.helper_library("cloop.c", "the loop")
     assert not isinstance(lib, str) and hasattr(lib, "dmeda_cloop_run")
     assert Path(lib._name).parent.parent == Path(tempfile.gettempdir()) and _entries(folder) == []
+    assert "not writable (" in caplog.text and "Permission denied" in caplog.text  # a debug note only
     monkeypatch.undo()
     _logging_compiler(tmp_path, monkeypatch)
     a_file = tmp_path / "a-file"
