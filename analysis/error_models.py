@@ -32,17 +32,17 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from dmeda_ctrl.config import Config, ESOGains, KinematicGains, default_config
-from dmeda_ctrl.errors import AnalysisError
-from dmeda_ctrl.models.eso import eso_model
+from dmeda_ctrl.config import Config, ESOGains, KinematicGains
+from dmeda_ctrl.errors import AnalysisError, ModelError
+from dmeda_ctrl.layouts import Layout
 from dmeda_ctrl.models.kinematic import kinematic_model
-from dmeda_ctrl.models.plant import DISTURBANCE_INPUT_NAMES, plant_model
+from dmeda_ctrl.models.plant import DISTURBANCE_INPUT_NAMES
 from dmeda_ctrl.models.robot_loops import (
+    ROBOT_LOOP_STATES,
     error_rate_function,
     pose_from_errors,
     reference_vector,
-    static_velocity_controller,
-    steady_state,
+    robot_loop,
 )
 from dmeda_ctrl.options import require_finite
 
@@ -59,8 +59,8 @@ __all__ = [
     "tracking_error_model",
 ]
 
-ERROR_STATE_NAMES = ("e_x", "e_y", "e_theta")
-TRACKING_STATE_NAMES = ERROR_STATE_NAMES + ("v", "omega", "z1_v", "z1_omega", "z2_v", "z2_omega")
+ERROR_STATE_NAMES = ROBOT_LOOP_STATES.group("errors").names
+TRACKING_STATE_NAMES = ROBOT_LOOP_STATES.names
 
 
 def _finite(name: str, value: Any) -> float:
@@ -155,18 +155,29 @@ def straight_line_kinematic_poles(gains: KinematicGains, v_ref: float) -> np.nda
 
 @dataclass(frozen=True)
 class ErrorLoop:
-    """The full tracking loop in error coordinates as a named CasADi Function.
+    """The robot's tracking loop in error coordinates, the plant parameters bound.
 
     Attributes
     ----------
     f : casadi.Function
-        ``tracking_error(x[9], w[5]) -> xdot[9]``, x = :data:`TRACKING_STATE_NAMES`.
+        ``tracking_error(x, w[5]) -> xdot``, x = :attr:`states`.
     x0 : numpy.ndarray
         Steady state on the reference: e = 0, V = (v_r, ω_r), z = (V, x_t).
     config : Config
         Configuration used (robot parameters are also the controller's nominal ones).
     v_ref, omega_ref, heading : float
         Reference velocities and the heading at which the loop is frozen.
+    open_f : casadi.Function
+        ``tracking_error_open(x, tau_p, w) -> (xdot, tau_c)``: the loop broken at the wheel
+        torques.
+    input_matrix : numpy.ndarray
+        Nominal ∂(M̄⁻¹B̄τ)/∂τ (2×2).
+    outer_loop : bool
+        Whether the kinematic loop is closed.
+    state_names : tuple of str
+        The names of x (:attr:`states`).
+    states : Layout
+        The state layout (groups ``errors`` with the outer loop, ``velocity``, ``eso``).
     """
 
     f: ca.Function
@@ -179,6 +190,7 @@ class ErrorLoop:
     input_matrix: np.ndarray | None = None
     outer_loop: bool = True
     state_names: tuple[str, ...] = TRACKING_STATE_NAMES
+    states: Layout = ROBOT_LOOP_STATES
 
 
 def tracking_error_loop(
@@ -190,14 +202,18 @@ def tracking_error_loop(
     controller: str = "dme-da",
     outer_loop: bool = True,
 ) -> ErrorLoop:
-    """Assemble plant + Kanayama law + velocity controller + ESO in error coordinates.
+    """The robot's loop of :func:`~dmeda_ctrl.models.robot_loops.robot_loop`, the plant parameters bound.
 
-    The ESO is fed the nominal control acceleration M̄⁻¹B̄τ of the commanded torque and
-    the measured velocities; the velocity controller gets V̇_c from the exact kinematic
-    rate (as in the closed loop of :mod:`dmeda_ctrl.models.tracking_loop`). With
+    Plant + Kanayama law + velocity controller + ESO in error coordinates, assembled by
+    :func:`~dmeda_ctrl.models.robot_loops.robot_loop` (which see); here the plant
+    parameters are bound to the configuration's robot (the controller's nominal model),
+    so the Functions take ``(x, w)`` and CasADi folds the parameters into constants. The
+    ESO is fed the nominal control acceleration M̄⁻¹B̄τ of the commanded torque and the
+    measured velocities; the velocity controller gets V̇_c from the exact kinematic rate. With
     ``outer_loop=False`` the kinematic law is replaced by the constant command
-    V_c = (v_r, ω_r) (the velocity loops alone; the error states then only integrate). Actuator
-    delay, saturation and measurement noise are off (they are not smooth/LTI).
+    V_c = (v_r, ω_r) and the pose is frozen on the reference (the velocity loops alone, 6
+    states). Actuator delay, saturation and measurement noise are off (they are not
+    smooth/LTI).
 
     Parameters
     ----------
@@ -210,53 +226,43 @@ def tracking_error_loop(
     controller : str
         A static velocity controller of the registry (``"dme-da"``).
     outer_loop : bool
-        Keep the kinematic law closed.
+        Keep the kinematic law closed (9 states; else the 6 of the velocity loops).
 
     Returns
     -------
     ErrorLoop
         The loop in error coordinates, whose equilibrium is zero error.
+
+    Raises
+    ------
+    AnalysisError
+        A non-finite reference, or a controller with internal states.
     """
-    config = config or default_config()
-    gains = eso or config.eso
-    v_ref, omega_ref = _finite("v_ref", v_ref), _finite("omega_ref", omega_ref)
-    heading = _finite("heading", heading)
-    kin = kinematic_model(config.kinematic)
-    ctrl = static_velocity_controller(controller, config, AnalysisError)
-    obs = eso_model(gains)
-    plant = plant_model(config.robot)
-    p = ca.DM(plant.p0)
-    ref = reference_vector(v_ref, omega_ref, heading)
-
-    x, w, tau_p = ca.SX.sym("x", 9), ca.SX.sym("w", 5), ca.SX.sym("tau_p", 2)
-    e, vel, z = x[0:3], x[3:5], x[5:9]
-    q = pose_from_errors(e, ref)
-    # without the outer loop: the velocity loop alone, constant command V_c = (v_r, omega_r)
-    vc = kin.f(q, ref) if outer_loop else ca.vertcat(v_ref, omega_ref)
-    dvc = kin.rate(q, vel, ref) if outer_loop else ca.DM.zeros(2)
-    tau_c = ctrl.function(ca.SX(0, 1), vel, vc, dvc, z, ca.DM(ctrl.p0))[0]
-    zdot = obs.f(z, vel, plant.control_acc(tau_c, p))  # the ESO sees the commanded torque
-
-    def rhs(tau):
-        xdot_plant = plant.f(ca.vertcat(q, vel), tau, p, w)
-        edot = error_rate_function(kin.errors)(q, ref, xdot_plant[0:3])
-        return ca.vertcat(edot, xdot_plant[3:5], zdot)
-
-    f = ca.Function("tracking_error", [x, w], [rhs(tau_c)], ["x", "w"], ["xdot"])
+    try:
+        loop = robot_loop(
+            config, v_ref, omega_ref, heading, eso, outer_loop=outer_loop, controller=controller
+        )
+    except ModelError as exc:
+        raise AnalysisError(str(exc)) from exc
+    p = ca.DM(loop.p0)
+    x, w, tau_p = loop.states.sym(), ca.SX.sym("w", loop.inputs.size), ca.SX.sym("tau_p", 2)
+    f = ca.Function("tracking_error", [x, w], [loop.f(x, w, p)], ["x", "w"], ["xdot"])
+    xdot, tau_c = loop.cut(x, tau_p, w, p)
     open_f = ca.Function(
-        "tracking_error_open", [x, tau_p, w], [rhs(tau_p), tau_c], ["x", "tau_p", "w"], ["xdot", "tau_c"]
+        "tracking_error_open", [x, tau_p, w], [xdot, tau_c], ["x", "tau_p", "w"], ["xdot", "tau_c"]
     )
-    x0, macc = steady_state(plant, p, v_ref, omega_ref, heading)
     return ErrorLoop(
         f=f,
-        x0=x0,
-        config=config,
-        v_ref=v_ref,
-        omega_ref=omega_ref,
-        heading=heading,
+        x0=loop.x0,
+        config=loop.config,
+        v_ref=loop.v_ref,
+        omega_ref=loop.omega_ref,
+        heading=loop.heading,
         open_f=open_f,
-        input_matrix=macc,
-        outer_loop=outer_loop,
+        input_matrix=loop.input_matrix,
+        outer_loop=loop.outer_loop,
+        state_names=loop.states.names,
+        states=loop.states,
     )
 
 

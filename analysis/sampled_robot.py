@@ -99,13 +99,19 @@ class SampledRobotLoop:
         return self.A + self.B @ P @ self.C, self.B @ e, -(e.T @ self.C)
 
 
+def _plant_rows(el: Any) -> np.ndarray:
+    """Indices of the plant states of the error loop: all but the ESO's (errors, velocities)."""
+    eso = el.states.slice("eso")
+    return np.array([i for i in range(el.states.size) if not eso.start <= i < eso.stop])
+
+
 def _plant(el: Any, rows: np.ndarray, tau0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Continuous plant (the error-loop rows *rows*) at the steady state, torque input."""
-    x, tau = ca.SX.sym("x", 9), ca.SX.sym("tau", 2)
+    x, tau = el.states.sym(), ca.SX.sym("tau", 2)
     xdot = el.open_f(x, tau, ca.DM.zeros(5))[0]
     jac = ca.Function("robot_plant_jac", [x, tau], [ca.jacobian(xdot, x), ca.jacobian(xdot, tau)])
     Jx, Jt = (np.asarray(ca.densify(m), dtype=float) for m in jac(el.x0, tau0))
-    if np.abs(Jx[np.ix_(rows, np.arange(5, 9))]).max() > 0:  # pragma: no cover - structural
+    if np.abs(Jx[rows, el.states.slice("eso")]).max() > 0:  # pragma: no cover - structural
         raise AnalysisError("the plant rows of the error loop depend on the observer")
     return Jx[np.ix_(rows, rows)], Jt[rows, :]
 
@@ -125,8 +131,8 @@ def _controller(ctrl: Any, el: Any, outer_loop: bool, tau0: np.ndarray) -> tuple
         [s, xp],
         [ca.jacobian(s_next, s), ca.jacobian(s_next, xp), ca.jacobian(u, s), ca.jacobian(u, xp)],
     )
-    s0 = np.concatenate([el.x0[5:9], np.tile(tau0, ctrl.delay_samples)])
-    x0 = el.x0[0:5] if outer_loop else el.x0[3:5]
+    s0 = np.concatenate([el.states.part(el.x0, "eso"), np.tile(tau0, ctrl.delay_samples)])
+    x0 = el.x0[_plant_rows(el)]
     return tuple(np.asarray(ca.densify(m), dtype=float) for m in jac(s0, x0))
 
 
@@ -193,7 +199,7 @@ def sampled_robot_loop(
     if open_f is None:  # pragma: no cover - tracking_error_loop always builds it
         raise AnalysisError("the error loop has no open form to cut")
     tau0 = np.asarray(open_f(el.x0, ca.DM.zeros(2), ca.DM.zeros(5))[1], dtype=float).ravel()
-    rows = np.arange(5) if outer_loop else np.arange(3, 5)
+    rows = _plant_rows(el)
     Ap, Bp = _plant(el, rows, tau0)
     Phi, Gamma = zoh_matrices(Ap, Bp, ctrl.period)
     Ac, By, Cc, Dy = _controller(ctrl, el, outer_loop, tau0)

@@ -22,8 +22,9 @@ operating point is the steady state on the reference: zero error, V = (v_r, ω_r
 on V with the true lumped disturbance as its estimate.
 
 The error-coordinate construction (the pose expressed through the errors,
-q = q_r − R(θ)·(e_x, e_y), θ = θ_r − e_θ, and the error rate by ``casadi.jtimes``) is
-shared with :func:`dmeda_ctrl.analysis.error_models.tracking_error_loop`.
+q = q_r − R(θ)·(e_x, e_y), θ = θ_r − e_θ, and the error rate by ``casadi.jtimes``) is also
+the kinematic error model's; :func:`dmeda_ctrl.analysis.error_models.tracking_error_loop`
+is this loop with the plant parameters bound to the configuration's (the one assembly).
 """
 
 from __future__ import annotations
@@ -333,12 +334,11 @@ def robot_loop(
     states = ROBOT_LOOP_STATES if outer_loop else _VELOCITY_LOOP_STATES
     params = config.robot.layout()
     x, w, p, tau_p = states.sym(), PLANT_DISTURBANCES.sym(ca.SX, "u"), params.sym(), ca.SX.sym("tau_p", 2)
+    vel, z = states.part(x, "velocity"), states.part(x, "eso")
     if outer_loop:
-        e, vel, z = x[0:3], x[3:5], x[5:9]
-        q = pose_from_errors(e, ref)
+        q = pose_from_errors(states.part(x, "errors"), ref)
         vc, dvc = kin.f(q, ref), kin.rate(q, vel, ref)
     else:  # the velocity loops alone: constant command, the pose frozen on the reference
-        vel, z = x[0:2], x[2:6]
         q = pose_from_errors(ca.DM.zeros(3), ref)
         vc, dvc = ca.vertcat(v_ref, omega_ref), ca.DM.zeros(2)
     tau_c = ctrl.function(ca.SX(0, 1), vel, vc, dvc, z, ca.DM(ctrl.p0))[0]
@@ -365,7 +365,7 @@ def robot_loop(
         inputs=PLANT_DISTURBANCES.renamed("u", "disturbance input"),
         parameters=params,
         output_layout=ROBOT_LOOP_OUTPUTS,
-        x0=x9 if outer_loop else x9[3:],
+        x0=x9[[ROBOT_LOOP_STATES.index(n) for n in states.names]],
         u0=np.zeros(PLANT_DISTURBANCES.size),
         input_matrix=macc,
         config=config,

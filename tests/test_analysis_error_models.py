@@ -21,6 +21,8 @@ from dmeda_ctrl.analysis.error_models import (
 )
 from dmeda_ctrl.analysis.stability_analysis import stability
 from dmeda_ctrl.config import ESOGains, KinematicGains, default_config
+from dmeda_ctrl.errors import AnalysisError
+from dmeda_ctrl.models.robot_loops import robot_loop
 
 
 @pytest.mark.parametrize("v_ref", [0.2, 0.5, 1.0, 2.0])
@@ -121,3 +123,24 @@ def test_full_loop_step_response_matches_models_simulation():
     assert np.abs(z2_sim[-1] - amp) < 0.02 * amp
     v_sim = res.states[:, 3] - 0.5
     assert np.abs(v_sim - y[3]).max() < 0.02 * np.abs(y[3]).max() + 1e-12
+
+
+@pytest.mark.parametrize("outer", [False, True])
+def test_the_analysis_error_loop_is_the_loop_with_its_parameters_bound(outer):
+    """tracking_error_loop is robot_loop with p = p0: f and the cut equal bit for bit at a
+    perturbed point, the same layout, operating point and input matrix; its refusals are
+    AnalysisErrors."""
+    loop = robot_loop(v_ref=0.6, omega_ref=0.2, heading=0.4, outer_loop=outer)
+    el = tracking_error_loop(None, 0.6, 0.2, 0.4, outer_loop=outer)
+    assert el.states == loop.states and el.state_names == loop.states.names and el.outer_loop is outer
+    np.testing.assert_array_equal(el.x0, loop.x0)
+    np.testing.assert_array_equal(el.input_matrix, loop.input_matrix)
+    rng = np.random.default_rng(5)
+    x, u, tau = loop.x0 + 0.1 * rng.standard_normal(loop.states.size), rng.standard_normal(5), [0.3, -0.1]
+    np.testing.assert_array_equal(el.f(x, u), loop.f(x, u, loop.p0))
+    for a, b in zip(el.open_f(x, tau, u), loop.cut(x, tau, u, loop.p0), strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(AnalysisError, match="v_ref"):
+        tracking_error_loop(v_ref=float("nan"))
+    with pytest.raises(AnalysisError, match="no-such-controller"):
+        tracking_error_loop(controller="no-such-controller")

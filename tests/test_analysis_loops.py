@@ -571,8 +571,8 @@ def _former_dedicated_pipeline(
     v_ref=0.5, omega_ref=0.0, eso=None, outer_loop=False, coordinates="acceleration"
 ):
     """The robot's analysis as it was before it went through the common path: the analysis's
-    own error loop (tracking_error_loop, parameters baked in), cut at τ_p = 0, the pose
-    states dropped by index, the acceleration transform, channel_loop, eig(A + B C)."""
+    own error loop (tracking_error_loop, parameters bound), cut at τ_p = 0, the acceleration
+    transform, channel_loop, eig(A + B C)."""
     from dmeda_ctrl.analysis.error_models import tracking_error_loop
     from dmeda_ctrl.analysis.linearisation import linearise_function
     from dmeda_ctrl.analysis.stability_analysis import stability
@@ -585,8 +585,7 @@ def _former_dedicated_pipeline(
         inputs=("tau_p",),
         outputs="tau_c",
     )
-    keep = np.arange(9) if outer_loop else np.arange(3, 9)
-    A, B, C = np.array(lin.A)[np.ix_(keep, keep)], np.array(lin.B)[keep], np.array(lin.C)[:, keep]
+    A, B, C = np.array(lin.A), np.array(lin.B), np.array(lin.C)
     if coordinates == "acceleration":
         B, C = B @ np.linalg.inv(loop.input_matrix), loop.input_matrix @ C
     names = ("v", "omega") if coordinates == "acceleration" else ("tau_r", "tau_l")

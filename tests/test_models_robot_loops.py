@@ -1,9 +1,9 @@
 """models.robot_loops: the robot's tracking loop with the common loop protocol.
 
-Cross-checks: the loop against the analysis's own error-coordinate loop
-(:func:`~dmeda_ctrl.analysis.error_models.tracking_error_loop`, bitwise on the velocity
-loops), the cut closed again against ``f``, the disturbance inputs against their meaning
-(an added acceleration), the parameters against the plant alone.
+Cross-checks: the velocity loops against an independent assembly in the test (the pose not
+frozen but expressed through integrating error states; bitwise), the cut closed again against
+``f``, the disturbance inputs against their meaning (an added acceleration), the parameters
+against the plant alone.
 """
 
 from __future__ import annotations
@@ -12,12 +12,22 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from dmeda_ctrl.analysis.error_models import tracking_error_loop
 from dmeda_ctrl.analysis.linearisation import linearise_function
 from dmeda_ctrl.config import ROBOT_PARAMETER_LAYOUT, ESOGains, default_config
 from dmeda_ctrl.errors import ModelError
 from dmeda_ctrl.models.entry import LOOP_PROTOCOL, is_loop, resolve_model, robot_model_loop
-from dmeda_ctrl.models.robot_loops import ROBOT_LOOP_OUTPUTS, robot_loop
+from dmeda_ctrl.models.eso import eso_model
+from dmeda_ctrl.models.kinematic import kinematic_model
+from dmeda_ctrl.models.plant import plant_model
+from dmeda_ctrl.models.robot_loops import (
+    ROBOT_LOOP_OUTPUTS,
+    error_rate_function,
+    pose_from_errors,
+    reference_vector,
+    robot_loop,
+    steady_state,
+)
+from dmeda_ctrl.models.velocity import get_velocity_controller
 
 
 @pytest.fixture(scope="module")
@@ -56,13 +66,31 @@ def test_the_operating_point_is_the_steady_state_on_the_reference(outer):
     np.testing.assert_array_equal(vel, [0.7, 0.2])
 
 
-def test_the_velocity_loops_are_the_analysis_error_loop_with_the_pose_frozen(velocity_loop):
-    """Bitwise: the cut's Jacobians equal the velocity/ESO block of tracking_error_loop's
-    (the pose rows and columns dropped), linearised at the operating torque."""
-    old = tracking_error_loop(outer_loop=False)
+def _integrating_error_loop(config, v_ref):
+    """An independent assembly of the velocity loops on the line (parameters bound): 9 states,
+    the pose expressed through error states that integrate (not frozen), constant command."""
+    kin, ctrl = kinematic_model(config.kinematic), get_velocity_controller("dme-da", config)
+    obs, plant = eso_model(config.eso), plant_model(config.robot)
+    p, ref = ca.DM(plant.p0), reference_vector(v_ref, 0.0, 0.0)
+    x, w, tau_p = ca.SX.sym("x", 9), ca.SX.sym("w", 5), ca.SX.sym("tau_p", 2)
+    e, vel, z = x[0:3], x[3:5], x[5:9]
+    q = pose_from_errors(e, ref)
+    tau_c = ctrl.function(ca.SX(0, 1), vel, ca.vertcat(v_ref, 0.0), ca.DM.zeros(2), z, ca.DM(ctrl.p0))[0]
+    xdot_plant = plant.f(ca.vertcat(q, vel), tau_p, p, w)
+    edot = error_rate_function(kin.errors)(q, ref, xdot_plant[0:3])
+    xdot = ca.vertcat(edot, xdot_plant[3:5], obs.f(z, vel, plant.control_acc(tau_c, p)))
+    f = ca.Function("open", [x, tau_p, w], [xdot, tau_c], ["x", "tau_p", "w"], ["xdot", "tau_c"])
+    return f, steady_state(plant, p, v_ref, 0.0, 0.0)
+
+
+def test_the_velocity_loops_are_the_error_loop_with_the_pose_frozen(velocity_loop):
+    """Bitwise: the cut's Jacobians equal the velocity/ESO block of an independently assembled
+    error loop whose pose follows integrating error states (the pose rows and columns
+    dropped), linearised at the operating torque."""
+    open_f, (x9, macc) = _integrating_error_loop(default_config(), 0.5)
     lo = linearise_function(
-        old.open_f,
-        {"x": old.x0, "tau_p": np.zeros(2), "w": np.zeros(5)},
+        open_f,
+        {"x": x9, "tau_p": np.zeros(2), "w": np.zeros(5)},
         states="x",
         inputs=("tau_p",),
         outputs="tau_c",
@@ -80,8 +108,8 @@ def test_the_velocity_loops_are_the_analysis_error_loop_with_the_pose_frozen(vel
     np.testing.assert_array_equal(ln.A, np.asarray(lo.A)[np.ix_(keep, keep)])
     np.testing.assert_array_equal(ln.B, np.asarray(lo.B)[keep])
     np.testing.assert_array_equal(ln.C, np.asarray(lo.C)[:, keep])
-    np.testing.assert_array_equal(velocity_loop.x0, old.x0[keep])
-    np.testing.assert_array_equal(velocity_loop.input_matrix, old.input_matrix)
+    np.testing.assert_array_equal(velocity_loop.x0, x9[keep])
+    np.testing.assert_array_equal(velocity_loop.input_matrix, macc)
 
 
 def test_the_cut_closed_again_is_the_loop(full_loop):
