@@ -37,7 +37,7 @@ from dmeda_ctrl.options import require_int, require_positive
 from .discrete import DiscreteESO, discretise_eso, observer_advance, observer_estimate
 from .discrete_control import MAX_DELAY_SAMPLES, run_step
 from .dme_da import dme_da_controller
-from .eso import design_eso
+from .eso import ESO_STATES, design_eso
 from .kinematic import kinematic_law as _kinematic_law
 from .kinematic import kinematic_rate
 from .plant import control_acceleration
@@ -92,6 +92,35 @@ class DiscreteDmeDa:
     def n_state(self) -> int:
         """Length of the state vector."""
         return self.states.size
+
+    def start_state(self, eso: Any) -> np.ndarray:
+        """The controller state whose observer starts at *eso*, the torque history zero.
+
+        Parameters
+        ----------
+        eso : array_like
+            The observer's start, in the order of the closed loop's ``eso`` group
+            (:data:`~.eso.ESO_STATES`, the ``observer`` group of :attr:`states`).
+
+        Returns
+        -------
+        ndarray
+            :attr:`n_state` values: *eso* at the ``observer`` group, zeros elsewhere.
+
+        Raises
+        ------
+        ModelError
+            *eso* is not one value per observer state.
+        """
+        z = np.asarray(eso, dtype=float).ravel()
+        obs = self.states.slice("observer")
+        if z.size != obs.stop - obs.start:
+            raise ModelError(
+                f"the observer starts from {obs.stop - obs.start} values ({', '.join(ESO_STATES.names)}), got {z.size}"
+            )
+        start = np.zeros(self.n_state)
+        start[obs] = z
+        return start
 
     def describe(self) -> list[str]:
         """Lines describing the design (the generated header's comment).
@@ -177,7 +206,7 @@ def discretise_dme_da(
     N = require_int("delay_samples", delay_samples, 0, MAX_DELAY_SAMPLES, ModelError)
     design = design_eso(2, 1.0, beta=(cfg.eso.beta1, cfg.eso.beta2))
     obs = discretise_eso(design, period, method, form)
-    parts = {"observer": layout("observer", ["z1_v", "z1_omega", "z2_v", "z2_omega"])}
+    parts = {"observer": layout("observer", ESO_STATES.names)}  # the closed loop's ESO order
     if N:
         parts["history"] = layout("history", [f"tau_{w}_hist{i}" for i in range(N) for w in ("r", "l")])
     states = Layout.concat("state", **parts).titled("controller state")

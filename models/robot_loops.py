@@ -40,7 +40,7 @@ from dmeda_ctrl.errors import ModelError
 from dmeda_ctrl.layouts import Layout, layout
 from dmeda_ctrl.options import require_finite
 
-from .eso import eso_model
+from .eso import ESO_STATES, eso_model
 from .kinematic import kinematic_model, reference_rate
 from .plant import PLANT_DISTURBANCES, PLANT_INPUTS, plant_model
 from .velocity import get_velocity_controller
@@ -69,20 +69,11 @@ _VELOCITY = layout(
     "velocity",
     [("v", "m/s", "forward velocity"), ("omega", "rad/s", "yaw rate")],
 )
-_ESO = layout(
-    "eso",
-    [
-        ("z1_v", "m/s", "ESO estimate of v"),
-        ("z1_omega", "rad/s", "ESO estimate of omega"),
-        ("z2_v", "m/s2", "ESO estimate of the lumped disturbance on v"),
-        ("z2_omega", "rad/s2", "ESO estimate of the lumped disturbance on omega"),
-    ],
-)
 
 #: States of the full tracking loop (``outer_loop=True``): groups ``errors``, ``velocity``, ``eso``.
-ROBOT_LOOP_STATES = Layout.concat("x", errors=_ERRORS, velocity=_VELOCITY, eso=_ESO)
+ROBOT_LOOP_STATES = Layout.concat("x", errors=_ERRORS, velocity=_VELOCITY, eso=ESO_STATES)
 #: States of the velocity loops alone (pose frozen): groups ``velocity``, ``eso``.
-_VELOCITY_LOOP_STATES = Layout.concat("x", velocity=_VELOCITY, eso=_ESO)
+_VELOCITY_LOOP_STATES = Layout.concat("x", velocity=_VELOCITY, eso=ESO_STATES)
 #: Outputs of :attr:`RobotLoop.outputs`: the velocities and the commanded wheel torques.
 ROBOT_LOOP_OUTPUTS = layout(
     "y",

@@ -164,8 +164,8 @@ def _run(
     pv = loop.p0 if p is None else np.asarray(p, dtype=float).ravel()
     if pv.size != loop.p0.size or not np.all(np.isfinite(pv)):
         raise ModelError(f"p needs {loop.p0.size} finite values, got {pv.size}")
-    xp = x_full[:5]
-    s0 = np.concatenate([x_full[5:9], np.zeros(controller.n_state - 4)])
+    xp = loop.states.part(x_full, "plant")
+    s0 = controller.start_state(loop.states.part(x_full, "eso"))
     pp = loop.parameters.part(pv, "plant")
     xs, ss, taus, ys = (np.asarray(v, dtype=float) for v in run(xp, s0, times[None, :], pp))
     plant_states, ctrl_states = np.vstack([xp, xs.T]), np.vstack([s0, ss.T])
@@ -191,7 +191,7 @@ def sampled_robot_result(
 ) -> SimulationResult:
     """The :class:`~.results.SimulationResult` of a sampled run, at its samples.
 
-    The states are the plant's and the discrete ESO's (its first four states, the layout of
+    The states are the plant's and the discrete ESO's (its ``observer`` states, the layout of
     the continuous loop's ``eso`` group), the applied and commanded torque the held ``τ[k]``
     (the last sample: the controller's next command); the loop's other outputs (reference,
     the kinematic command of the continuous law at the plant state, the ESO estimate, the
@@ -228,7 +228,7 @@ def sampled_robot_result(
         run.controller_states[-1], run.plant_states[-1], loop.reference.function(run.t[-1])
     )
     tau = np.vstack([run.u, np.asarray(last[0], dtype=float).ravel()])
-    states = np.hstack([run.plant_states, run.controller_states[:, :4]])
+    states = np.hstack([run.plant_states, run.controller_states[:, controller.states.slice("observer")]])
     pv = loop.p0 if p is None else np.asarray(p, dtype=float).ravel()
     return assemble_result(loop, run.t, states, pv, meta, applied=tau, torques=tau)
 

@@ -3,6 +3,8 @@ System against a signal block (no FMU), against the controller's own ``run``."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -11,6 +13,7 @@ from dmeda_ctrl.errors import FMUInputError, ModelError
 from dmeda_ctrl.fmu.native import NativeBlock, SignalBlock
 from dmeda_ctrl.fmu.sampled_block import sampled_controller_block, steps_per_sample
 from dmeda_ctrl.fmu.system import System, SystemOptions
+from dmeda_ctrl.layouts import Layout
 from dmeda_ctrl.models.discrete_robot import discretise_dme_da
 from dmeda_ctrl.models.plant import PLANT_STATES
 from dmeda_ctrl.models.tracking_loop import closed_loop
@@ -61,6 +64,25 @@ def test_the_block_samples_every_m_points_and_equals_the_controllers_run():
     x_ctrl = res.states["ctrl"]
     np.testing.assert_allclose(x_ctrl[K * m, : ctrl.n_state], states[K], rtol=0, atol=1e-12)
     assert np.array_equal(x_ctrl[: K * m, -1], np.tile(np.arange(m, dtype=float), K))  # the phase
+
+
+def test_the_block_starts_its_observer_at_the_loops_eso_by_the_layouts():
+    """The block's start: the loop's ``eso`` group of x0 at the controller's ``observer``
+    group, the torque history, the held torques and the phase zero — also for a controller
+    whose layout puts the history first (a literal slice would misplace it)."""
+    loop = closed_loop()
+    ctrl = discretise_dme_da(4e-3, config=loop.config, delay_samples=1)
+    moved = dataclasses.replace(
+        ctrl,
+        states=Layout.concat(
+            "state", history=ctrl.states.group("history"), observer=ctrl.states.group("observer")
+        ),
+    )
+    x0 = loop.x0() + np.linspace(0.1, 0.9, loop.states.size)
+    eso = loop.states.part(x0, "eso")
+    for c, expected in ((ctrl, np.r_[eso, 0.0, 0.0]), (moved, np.r_[0.0, 0.0, eso])):
+        block = sampled_controller_block(loop, c, 1e-3, x0=x0)
+        np.testing.assert_array_equal(block.x0, np.r_[expected, 0.0, 0.0, 0.0])
 
 
 def test_the_block_is_refused_for_what_it_does_not_replace():

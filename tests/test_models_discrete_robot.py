@@ -4,6 +4,7 @@ the generated C (libm: sin, cos) equals it bit for bit in double, bad input."""
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 
 import numpy as np
@@ -11,6 +12,7 @@ import pytest
 
 from dmeda_ctrl.config import Config, ESOGains
 from dmeda_ctrl.errors import ModelError
+from dmeda_ctrl.layouts import Layout
 from dmeda_ctrl.models.codegen_c import generate_c
 from dmeda_ctrl.models.codegen_run import FLOAT_BOUND, load_c, verify_c
 from dmeda_ctrl.models.discrete_robot import discretise_dme_da
@@ -98,3 +100,28 @@ def test_bad_input():
         discretise_dme_da(1e-3, delay_samples=-1)
     with pytest.raises(ModelError, match="period"):
         discretise_dme_da(0.0)
+
+
+def _history_first(ctrl):
+    """*ctrl* with its state layout reordered: the torque history before the observer."""
+    states = Layout.concat(
+        "state", history=ctrl.states.group("history"), observer=ctrl.states.group("observer")
+    )
+    return dataclasses.replace(ctrl, states=states)
+
+
+def test_the_observer_is_the_loops_eso_and_the_start_is_placed_by_the_layout():
+    """The observer group has the closed loop's ESO names in order; start_state writes the ESO
+    there and zeros in the torque history — also where a layout puts the history first (which
+    a literal ``[:4]`` would get wrong); a start of the wrong size is refused."""
+    loop = closed_loop()
+    ctrl = discretise_dme_da(1e-3, config=loop.config, delay_samples=2)
+    assert ctrl.states.group("observer").names == loop.states.group("eso").names
+    eso = loop.states.part(loop.x0(), "eso")
+    assert np.all(eso[:2] != 0.0)  # V_r: a misplaced start would show
+    np.testing.assert_array_equal(ctrl.start_state(eso), np.r_[eso, np.zeros(4)])
+    np.testing.assert_array_equal(_history_first(ctrl).start_state(eso), np.r_[np.zeros(4), eso])
+    with pytest.raises(
+        ModelError, match=r"the observer starts from 4 values \(z1_v, z1_omega, z2_v, z2_omega\), got 3"
+    ):
+        ctrl.start_state(eso[:3])

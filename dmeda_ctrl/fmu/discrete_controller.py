@@ -105,8 +105,8 @@ def robot_discrete_controller(
     from dmeda_ctrl.models.tracking_loop import closed_loop
 
     ctrl = discretise_dme_da(period, method, form, config=config, delay_samples=delay_samples)
-    eso0 = closed_loop(config, reference).x0()[5:9]
-    start = np.concatenate([eso0, np.zeros(ctrl.n_state - eso0.size)])
+    loop = closed_loop(config, reference)
+    start = ctrl.start_state(loop.states.part(loop.x0(), "eso"))
     return dataclasses.replace(ctrl, initial_state=start)
 
 

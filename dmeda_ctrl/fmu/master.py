@@ -327,7 +327,7 @@ def cosimulate(
     meta = _meta(res, plant, loop, names, param_names, skipped, coupling)
     if controller is not None:
         meta.update(_sampled_meta(controller, step))
-    return _closed_loop_result(res, loop, names, p, meta, discrete=controller is not None)
+    return _closed_loop_result(res, loop, names, p, meta, controller)
 
 
 def _controller(loop: Any, controller: Any, coupling: str, step: float, x0: Any, p: Any) -> NativeBlock:
@@ -360,15 +360,16 @@ def _closed_loop_result(
     names: dict[str, str],
     p: np.ndarray,
     meta: dict[str, Any],
-    discrete: bool = False,
+    controller: Any = None,
 ) -> SimulationResult:
     """The system's records as the closed loop's SimulationResult, checked for divergence.
 
-    A discrete controller's states: its observer (``z1_v, z1_ω, z2_v, z2_ω``, the loop's ESO
-    columns) as :func:`~dmeda_ctrl.models.sampled_robot.sampled_robot_result` takes them;
-    its torques are the applied ones as well.
+    A discrete *controller*'s states: its ``observer`` group (``z1_v, z1_ω, z2_v, z2_ω``, the
+    loop's ESO columns) as :func:`~dmeda_ctrl.models.sampled_robot.sampled_robot_result` takes
+    them; its torques are the applied ones as well.
     """
-    ctrl = res.states["ctrl"][:, :4] if discrete else res.states["ctrl"]
+    discrete = controller is not None
+    ctrl = res.states["ctrl"][:, controller.states.slice("observer")] if discrete else res.states["ctrl"]
     states = np.column_stack([res.outputs[f"plant.{names[n]}"] for n in _STATES] + [ctrl])
     taus = np.column_stack([res.outputs["ctrl.tau_r"], res.outputs["ctrl.tau_l"]])
     check_divergence(loop, res.time, states, p)

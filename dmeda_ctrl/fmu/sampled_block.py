@@ -105,7 +105,7 @@ def sampled_controller_block(
     m = steps_per_sample(controller.period, step)
     n = controller.n_state
     x_full = loop.x0() if x0 is None else np.asarray(x0, dtype=float).ravel()
-    start = np.concatenate([x_full[5:9], np.zeros(n - 4), np.zeros(3)])
+    start = np.concatenate([controller.start_state(loop.states.part(x_full, "eso")), np.zeros(3)])
     x, meas = ca.SX.sym("x", n + 3), ca.SX.sym("meas", PLANT_STATES.size)
     t, p = ca.SX.sym("t"), ca.SX.sym("p", 0)
     s, held, phase = x[:n], x[n : n + 2], x[n + 2]
