@@ -125,3 +125,34 @@ def test_a_run_an_fmu_stops_is_checked_for_non_finite_rows_up_to_the_stop(coupli
         pytest.raises(DivergenceError, match=message),
     ):
         system.run(12.0, 0.01)
+
+
+def test_the_thread_pool_is_shut_down_when_the_run_raises_after_creating_it(monkeypatch):
+    """threads = 2 with two CS FMUs that step together: the pool is created, then the compiled
+    loop's preparation raises (monkeypatched); the error propagates and the pool is shut down
+    (it refuses new work) — as after an ordinary run."""
+    from dmeda_ctrl.fmu import parallel, runner
+
+    made = []
+
+    class Recorded(parallel.ParallelStepper):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            made.append((self, self._pool))
+
+    def fail(*args, **kwargs):
+        raise RuntimeError("the compiled loop failed")
+
+    monkeypatch.setattr(runner, "ParallelStepper", Recorded)
+    path = cache.reference_fmu("Dahlquist", 2)
+    blocks = [FMUBlock("a", path, interface="CS"), FMUBlock("b", path, interface="CS")]
+    with System(blocks, options=SystemOptions(threads=2)) as s:
+        assert s.run(0.05, 0.01).meta["threads"] == 2
+        monkeypatch.setattr(runner, "compiled_loop", fail)
+        with pytest.raises(RuntimeError, match="the compiled loop failed"):
+            s.run(0.05, 0.01)
+    assert len(made) == 2
+    for stepper, pool in made:
+        assert stepper.threads == 2 and pool is not None
+        with pytest.raises(RuntimeError, match="shutdown"):
+            pool.submit(int)

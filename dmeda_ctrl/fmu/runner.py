@@ -158,15 +158,34 @@ def _loop_zoh(
     advance = [_advance(b, read=gs or b.name not in ft) for b in seq]
     pre = [_pre_advance(plan, b, gs) for b in seq]
     rec_pairs = [(view, arr) for _, view, arr in recs]
+    stepper = _stepper(plan, seq, pre, advance, gs)
+    try:  # the pool is shut down whatever raises from here on
+        loop, why = compiled_loop(plan, recs, seq, [gs or b.name not in ft for b in seq], gs)
+        plan.loop_kind = "compiled" if loop is not None else f"python ({why})"
+        python = (exchange, rec_pairs, pre, advance)
+        if loop is not None:
+            return _loop_compiled(plan, loop, recs, wall, python, on_rows)
+        return _loop_python(plan, recs, wall, python, on_rows, stepper, gs)
+    finally:
+        if stepper is not None:
+            stepper.close()
+
+
+def _loop_python(
+    plan: RunPlan,
+    recs: list[Any],
+    wall: float,
+    python: tuple[Any, ...],
+    on_rows: Callable[[int], None],
+    stepper: ParallelStepper | None,
+    gs: bool,
+) -> tuple[int, dict[str, Any] | None, float]:
+    """The loop in Python (the pool of *stepper*, if any, is the caller's to close)."""
+    exchange, rec_pairs, pre, advance = python
     t0, h, n = plan.t0, plan.h, plan.n
     short_k, hk = plan.short_k, h
     timeout = plan.system.options.timeout
     check = FiniteCheck(plan.grid, {key: arr for key, _, arr in recs if arr.dtype.kind == "f"})
-    stepper = _stepper(plan, seq, pre, advance, gs)
-    loop, why = compiled_loop(plan, recs, seq, [gs or b.name not in ft for b in seq], gs)
-    plan.loop_kind = "compiled" if loop is not None else f"python ({why})"
-    if loop is not None:
-        return _loop_compiled(plan, loop, recs, wall, (exchange, rec_pairs, pre, advance), on_rows)
     started = time.perf_counter()
     last, k, i = -1, 0, 0
     try:
@@ -203,9 +222,6 @@ def _loop_zoh(
             last = _finish_step(plan, exchange, rec_pairs, rest, k, stop)
         check(last)
         return last, _stop(stop), time.perf_counter() - started
-    finally:
-        if stepper is not None:
-            stepper.close()
     check(n)
     return n, None, time.perf_counter() - started
 
