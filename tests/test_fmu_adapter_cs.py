@@ -27,3 +27,22 @@ def test_the_fused_co_simulation_stepper_is_do_step_then_get():
         a.close()
         b.close()
     assert np.max(np.abs(stepped[0] - stepped[1])) < 1e-12
+
+
+def test_the_fused_stepper_keeps_the_time_and_record_time_sets_it():
+    """After fused steps the adapter's time is the last step's t + h, as after ``do_step``
+    (FMI 2's fused closure and FMI 3's generic one, exactly); ``record_time`` (the compiled
+    loop's) sets it without stepping the FMU (the outputs unchanged)."""
+    for fmi in (2, 3):
+        a = cache.plant_adapter(fmi, "CS", inputs={"tau_r": 0.3, "tau_l": -0.1})
+        buf = a.buffer(["x", "v"])
+        fused = a.cs_stepper(buf)
+        for k in range(5):
+            fused(k, k * 1e-3, 1e-3)
+        assert a.time == 4 * 1e-3 + 1e-3
+        before = buf.view.copy()
+        a.record_time(0.25)
+        assert a.time == 0.25
+        a.getter(buf)()
+        assert np.array_equal(buf.view, before)
+        a.close()

@@ -124,3 +124,20 @@ def test_an_input_sent_again_after_its_later_source_compiled_and_in_python(monke
     tk = fast.time
     expect = np.concatenate([[0.0], np.cumsum(0.05 * (3.0 + tk[:-1]))])
     np.testing.assert_allclose(fast.outputs["A.y2"], expect, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("env", ["1", "0"])
+def test_both_loops_leave_the_adapters_at_the_end_time(monkeypatch, env):
+    """The compiled loop records the time it reached (``record_time``); the Python loop's fused
+    FMI 2 steps keep it: every adapter ends at the stop time (1e-12)."""
+    monkeypatch.setenv("DMEDA_FMU_COMPILED_LOOP", env)
+    ref = cache.reference_fmu
+    blocks = [
+        FMUBlock("vdp", ref("VanDerPol", 2), interface="CS"),
+        FMUBlock("d", ref("Dahlquist", 2), interface="CS"),
+    ]
+    with System(blocks) as s:
+        res = s.run(0.3, 1e-2)
+    assert res.meta["loop"] == ("compiled" if env == "1" else "python (DMEDA_FMU_COMPILED_LOOP=0)")
+    for b in blocks:
+        assert b.adapter.time == pytest.approx(0.3, abs=1e-12), b.name

@@ -28,6 +28,20 @@ class CoSimulationCalls(AdapterBase):
     def _after_initialization(self) -> None:
         return None
 
+    def record_time(self, t: float) -> None:
+        """Record that the instance reached the communication point *t* by steps made elsewhere.
+
+        :meth:`do_step` and the fused :meth:`cs_stepper` keep :attr:`time` themselves; the
+        compiled loop (:mod:`.cloop`) calls ``doStep`` from C and records here where it got to.
+        No FMU call.
+
+        Parameters
+        ----------
+        t : float
+            The instance's time after those steps [s].
+        """
+        self.time = float(t)
+
     def do_step(self, t: float, h: float) -> None:
         """Advance the FMU from *t* by *h*.
 

@@ -204,12 +204,13 @@ class FMI2CoSimulationCalls(CoSimulationCalls, FMI2Calls):
         if buf.type in ("String", "Boolean") or buf.n_vr == 0:
             return super().cs_stepper(buf)
         do, c, vr, nvr, vals = self._do_step, self._c, buf.vr, buf.n_vr, buf.values
-        outcome, check = self._step_outcome, self._check
+        outcome, check, adapter = self._step_outcome, self._check, self
 
         def fmi2_step(k: int, t: float, h: float) -> None:
             status = do(c, t, h, 1)
             if status > 1:
                 outcome(status, t, h)
+            adapter.time = t + h  # as do_step: the step is made, the read may still fail
             status = get(c, vr, nvr, vals)
             if status > 1:
                 check(status, what)

@@ -228,7 +228,7 @@ class CompiledLoop:
         )  # fmt: skip
         done = k1 if not status else int(self.fail_k.value)
         for b in self.fmus:
-            b.adapter.time = plan.t0 + done * plan.h
+            b.adapter.record_time(plan.t0 + done * plan.h)
         if status:
             self._raise(status, int(self.fail_k.value), int(self._fail_op.value))
 
