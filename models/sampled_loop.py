@@ -33,6 +33,7 @@ from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import require_finite, require_positive
 
 from .adrc import ADRCLoop
+from .discrete import DiscreteESO
 from .discrete_control import DiscreteController, discretise
 from .input_disturbance import InputDisturbance
 from .integrators import rk4_step
@@ -121,17 +122,21 @@ def _functions(ml: Any, ctrl: DiscreteController, dist: InputDisturbance | None,
     return sample, held, signals, ref
 
 
-def _explained(exc: DivergenceError, ctrl: DiscreteController) -> DivergenceError:
-    """A failed check of a sampled run, its hint saying what the sample period may have done."""
+def _explained(exc: DivergenceError, obs: DiscreteESO) -> DivergenceError:
+    """A failed check of a sampled run, its hint saying what the sample period may have done.
+
+    Whether the observer is to blame is the exact Schur–Cohn verdict (:attr:`DiscreteESO.is_stable`,
+    the one the analyses report), not the eigenvalue modulus, which near ``|z| = 1`` can round
+    to either side of the circle."""
     reason, hint = exc.reason, str(exc).split(f"{exc.reason}; ", 1)[-1]
-    pole = float(np.max(np.abs(ctrl.observer.poles())))
-    if pole >= 1.0:
+    if not obs.is_stable:
         hint = (
-            f"the discrete observer is unstable (largest |pole| {pole:.3g} >= 1 with {ctrl.observer.method} "
-            f"at --period {ctrl.period:g} s): try --method zoh or a shorter --period"
+            f"the discrete observer is unstable (a pole on or outside the unit circle, largest |pole| "
+            f"{obs.spectral_radius:.4g}, with {obs.method} at --period {obs.period:g} s): "
+            "try --method zoh or a shorter --period"
         )
     else:
-        hint = f"{hint}; or the sampled loop is unstable at --period {ctrl.period:g} s (try a shorter one)"
+        hint = f"{hint}; or the sampled loop is unstable at --period {obs.period:g} s (try a shorter one)"
     t = float(exc.t if exc.t is not None else 0.0)
     return DivergenceError(f"diverged at t = {t:.6g} s: {reason}; {hint}", t=t, reason=reason)
 
@@ -297,7 +302,7 @@ class PreparedSampledRun:
         try:
             probe = check_run(self.held, times, states, p, w, opts.state_bound * scale, names, opts)
         except DivergenceError as exc:
-            raise _explained(exc, ctrl) from None
+            raise _explained(exc, ctrl.observer) from None
         extra = {
             "period": float(ctrl.period),
             "discretisation": ctrl.observer.method,

@@ -149,5 +149,9 @@ def test_track_model_period_unstable_euler_observer_exits_1_without_files(cli, t
     data = json.loads(proc.stdout)
     assert data["diverged"] is True and data["period"] == 0.3 and data["discretisation"] == "euler"
     err = proc.stderr.strip().splitlines()
-    assert len(err) == 1 and "the discrete observer is unstable (largest |pole| 1.4 >= 1" in err[0]
+    assert (
+        len(err) == 1
+        and "the discrete observer is unstable (a pole on or outside the unit circle, largest |pole| 1.4,"
+        in err[0]
+    )
     assert not csv.exists() and not png.exists()

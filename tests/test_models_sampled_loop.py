@@ -8,12 +8,15 @@ import pytest
 from test_models_loop_run import _msd
 
 from dmeda_ctrl.errors import DivergenceError, ModelError
+from dmeda_ctrl.models.discrete import discretise_eso
 from dmeda_ctrl.models.discrete_control import discretise
 from dmeda_ctrl.models.entry import ModelLoop
+from dmeda_ctrl.models.eso import design_eso
 from dmeda_ctrl.models.loop_run import InputDisturbance, PreparedRun, simulate_loop
 from dmeda_ctrl.models.sampled import simulate_sampled
 from dmeda_ctrl.models.sampled_loop import (
     PreparedSampledRun,
+    _explained,
     prepare_loop_or_sampled_run,
     samples_per_period,
     simulate_sampled_loop,
@@ -74,9 +77,48 @@ def test_command_and_controller_state_are_held_between_samples(msd, tmp_path):
 
 def test_unstable_euler_observer_diverges(msd):
     # ω_o = 15: forward Euler's error poles 1 − ω_o T = −2 at T = 0.2 s
-    with pytest.raises(DivergenceError, match=r"discrete observer is unstable \(largest \|pole\| 2 >= 1"):
+    with pytest.raises(
+        DivergenceError, match=r"discrete observer is unstable \(a pole on or outside .* \|pole\| 2,"
+    ):
         simulate_sampled_loop(msd, 4.0, DT, 0.2, method="euler", setpoint=1.0)
     simulate_sampled_loop(msd, 4.0, DT, 0.2, method="zoh", setpoint=1.0)  # the ZOH observer is stable
+
+
+def _euler_eso(period: float, slow: float):
+    """An order-2 Euler ESO with error poles 1 + p T: exactly −1 (p₁ = −2/T) and *slow*."""
+    p1, p2 = -2.0 / period, (slow - 1.0) / period
+    return discretise_eso(design_eso(2, 1.0, beta=(-(p1 + p2), p1 * p2)), period, "euler")
+
+
+@pytest.mark.parametrize(
+    "period, slow, stable",
+    [
+        # T = 1/8: every number dyadic, the float matrix's pole is −1 exactly (on the circle):
+        # not stable, though its eigenvalue modulus rounds to 0.9999999999999996 < 1
+        (0.125, 0.25, False),
+        # T = 0.1: the float matrix's pole lies just inside −1 (stable by the exact test),
+        # its eigenvalue modulus rounds to 1.0 >= 1
+        (0.1, 0.5, True),
+    ],
+)
+def test_divergence_hint_follows_the_exact_observer_verdict_at_the_unit_circle(period, slow, stable):
+    obs = _euler_eso(period, slow)
+    # the boundary case: the eigenvalue modulus is 1 to rounding (1e-12), the verdict is exact
+    assert obs.spectral_radius == pytest.approx(1.0, abs=1e-12)
+    assert obs.is_stable is stable
+    exc = DivergenceError(
+        "diverged at t = 1 s: x left its bound; try a smaller --dt", t=1.0, reason="x left its bound"
+    )
+    message = str(_explained(exc, obs))
+    assert message.startswith("diverged at t = 1 s: x left its bound; ")
+    if stable:  # the observer converges: the hint names the loop, not the observer
+        assert "observer is unstable" not in message
+        assert message.endswith(
+            "try a smaller --dt; or the sampled loop is unstable at --period 0.1 s (try a shorter one)"
+        )
+    else:
+        assert "the discrete observer is unstable (a pole on or outside the unit circle" in message
+        assert "euler at --period 0.125 s" in message
 
 
 @pytest.mark.parametrize(
