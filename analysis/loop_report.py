@@ -5,8 +5,9 @@
 ``FILE.py:FUNC``, or the robot, whose report :mod:`.report` is this pipeline plus the
 robot's own sections):
 
-1. the model: states, inputs and parameters with units, defaults and bounds; the ADRC
-   controller it was closed with;
+1. the model: states, inputs and parameters with units, their values at the operating
+   point analysed (not the layouts' defaults; a control input's is the controller's command
+   there) and bounds; the ADRC controller it was closed with;
 2. the operating point and the linearisation there
    (:func:`~.model_loop.analyse_model_loop`, the numbers of ``dmeda analyse loop --model``):
    poles, damping, the stability verdict and its reason, loop-at-a-time margins per
@@ -51,7 +52,7 @@ from .loop_response import (
     loop_responses,
     reference_input,
 )
-from .model_loop import ModelLoopAnalysis, analyse_model_loop
+from .model_loop import ModelLoopAnalysis, analyse_model_loop, operating_command
 from .report_html import ReportResult, fmt, pole_text, small, write_html_report
 
 __all__ = ["LoopReport", "build_loop_report", "write_loop_report", "first_line"]
@@ -130,12 +131,12 @@ def first_line(name: str, analysis: ModelLoopAnalysis) -> str:
     return f"Stable closed loop ({name}): {reason}"
 
 
-def _signal_rows(lay: Layout) -> list[dict[str, str]]:
+def _signal_rows(lay: Layout, values: Mapping[str, float]) -> list[dict[str, str]]:
     return [
         {
             "name": s.name,
             "unit": s.unit or "—",
-            "default": fmt(s.default, 6),
+            "value": fmt(values.get(s.name), 6),
             "bounds": "—"
             if s.minimum is None and s.maximum is None
             else f"[{fmt(s.minimum, 4) if s.minimum is not None else '−∞'}, "
@@ -146,27 +147,41 @@ def _signal_rows(lay: Layout) -> list[dict[str, str]]:
     ]
 
 
-def _layout_dict(lay: Layout) -> list[dict[str, Any]]:
+def _layout_dict(lay: Layout, values: Mapping[str, float]) -> list[dict[str, Any]]:
     return [
         {"name": s.name, "unit": s.unit, "description": s.description, "default": s.default,
-         "minimum": s.minimum, "maximum": s.maximum}
+         "minimum": s.minimum, "maximum": s.maximum, "operating_point": values.get(s.name)}
         for s in lay.signals
     ]  # fmt: skip
 
 
-def _model_section(ml: ModelLoop) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Tables of the plant (or the loop) and of the controller; their summary."""
+def _operating_values(ml: ModelLoop, a: ModelLoopAnalysis) -> dict[str, dict[str, float]]:
+    """Per model table, the values the linearisation was taken at (not the layouts' defaults).
+
+    The loop's states and inputs by name, a plant's control input the controller's command
+    there (:func:`~.model_loop.operating_command`), the parameters analysed; a plant signal
+    that is none of these has no value (``None``)."""
+    inputs = dict(a.point["u"])
+    if ml.model is not None:
+        inputs.update(zip(ml.control_inputs, (float(v) for v in operating_command(ml))))
+    return {"states": dict(a.point["x"]), "inputs": inputs, "parameters": dict(a.point["p"])}
+
+
+def _model_section(ml: ModelLoop, a: ModelLoopAnalysis) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Tables of the plant (or the loop) at the operating point analysed and of the controller; their summary."""
     loop = ml.loop
     src = ml.model if ml.model is not None else loop
     parts = {"states": src.states, "inputs": src.inputs, "parameters": loop.parameters}
+    values = _operating_values(ml, a)
     ctx: dict[str, Any] = {
         "description": getattr(ml.model, "description", "") or "",
-        "tables": {k: _signal_rows(v) for k, v in parts.items()},
+        "tables": {k: _signal_rows(v, values[k]) for k, v in parts.items()},
         "loop_states": ", ".join(loop.states.labels()),
         "loop_inputs": ", ".join(loop.inputs.labels()),
         "of": "plant" if ml.model is not None else "closed loop",
+        "control_inputs": ", ".join(ml.control_inputs) if ml.model is not None else "",
     }
-    summary: dict[str, Any] = {k: _layout_dict(v) for k, v in parts.items()}
+    summary: dict[str, Any] = {k: _layout_dict(v, values[k]) for k, v in parts.items()}
     summary["loop_states"], summary["loop_inputs"] = list(loop.states.names), list(loop.inputs.names)
     eso = getattr(loop, "eso", None)
     ctrl = None
@@ -432,7 +447,7 @@ def build_loop_report(
     cuts = dict(cuts) if cuts else {"": analyse_model_loop(ml)}
     a = next(iter(cuts.values()))
     figures: dict[str, Figure] = {}
-    model_ctx, model_summary = _model_section(ml)
+    model_ctx, model_summary = _model_section(ml, a)
     wc = getattr(ml.loop, "controller_bandwidth", None)
     extra = () if quick or wc is None else tuple(f * float(wc) for f in _FULL_SWEEP_FACTORS)
     study = loop_observer_study(ml, sweep=extra)

@@ -42,6 +42,7 @@ __all__ = [
     "stability_reason",
     "loop_linearisation",
     "cut_matrices",
+    "operating_command",
 ]
 
 
@@ -180,6 +181,27 @@ def _with_parameters(cut: ca.Function, p: np.ndarray) -> ca.Function:
     return ca.Function(cut.name(), syms, list(cut(*syms, ca.DM(p))), names[:3], list(cut.name_out()))
 
 
+def operating_command(ml: ModelLoop) -> np.ndarray:
+    """The controller's command ``u_c0`` at the operating point: what the cut plant inputs receive.
+
+    Parameters
+    ----------
+    ml : ModelLoop
+        A resolved model with its loop.
+
+    Returns
+    -------
+    ndarray
+        One value per control input (:attr:`~dmeda_ctrl.models.entry.ModelLoop.control_inputs`),
+        the controller output of ``loop.cut`` at ``(x0, u0, p0)``; it is the command of the
+        linearisation when the controller output does not depend on the cut input, which
+        :func:`cut_matrices` checks.
+    """
+    loop, pt = ml.loop, ml.point()
+    n = loop.cut.numel_in(1)
+    return np.asarray(loop.cut(pt["x"], np.zeros(n), pt["u"], pt["p"])[1], dtype=float).ravel()
+
+
 def cut_matrices(ml: ModelLoop) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The loop of *ml* cut at its control inputs: ``ẋ = A x + B u_p``, ``u_c = C x``.
 
@@ -202,10 +224,8 @@ def cut_matrices(ml: ModelLoop) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         The controller output depends directly on the cut input (``D ≠ 0``).
     """
     loop, pt = ml.loop, ml.point()
-    n = loop.cut.numel_in(1)
     names = list(loop.cut.name_in())
-    # u_c does not depend on u_p (checked below), so any u_p gives the operating command
-    u_c0 = np.asarray(loop.cut(pt["x"], np.zeros(n), pt["u"], pt["p"])[1], dtype=float).ravel()
+    u_c0 = operating_command(ml)  # u_c does not depend on u_p (checked below)
     lin = linearise_function(
         _with_parameters(loop.cut, pt["p"]),
         {names[0]: pt["x"], names[1]: u_c0, names[2]: pt["u"]},

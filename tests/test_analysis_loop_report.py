@@ -112,3 +112,27 @@ def test_a_returned_loop_has_no_observer_study_and_says_why():
     assert "no ESO" in rep.observer.reason and "observer_sweep" not in rep.figures
     assert rep.summary["observer"]["available"] is False and rep.context["model"]["controller"] is None
     assert rep.summary["channels"]["F"]["gain_margin"] is None  # P-controlled MSD: no phase crossover
+
+
+def test_model_tables_show_the_operating_point_analysed_not_the_layout_defaults(tmp_path):
+    """The plant tables hold the values the loop was linearised at: the state given, the trimmed
+    command on the control input (static balance F = k·pos, closed form), the parameter set."""
+    spec = ControllerSpec(output="pos", b0=1.0, controller_bandwidth=2.0)
+    ml = resolve_model(f"{PLANTS}:msd", controller=spec, parameters={"k": 3.0}, x0={"pos": 0.5}, trim=True)
+    rep = build_loop_report(ml, quick=True, simulate=False)
+    tables = rep.context["model"]["tables"]
+    assert [(r["name"], r["value"]) for r in tables["states"]] == [("pos", "0.5"), ("vel", "0")]
+    assert [(r["name"], r["value"]) for r in tables["inputs"]] == [("F", "1.5")]
+    assert [(r["name"], r["value"]) for r in tables["parameters"]] == [("m", "1"), ("c", "0.4"), ("k", "3")]
+    s = rep.summary["model_summary"]
+    # the layouts' defaults stay in summary.json under their old key; the point is added beside them
+    assert [(r["default"], r["operating_point"]) for r in s["states"]] == [(0.0, 0.5), (0.0, 0.0)]
+    assert s["inputs"][0]["default"] == 0.0
+    assert s["inputs"][0]["operating_point"] == pytest.approx(3.0 * 0.5, rel=1e-12)  # k·pos
+    assert s["states"][0]["operating_point"] == rep.summary["operating_point"]["x"]["pos"]
+    html = write_loop_report(tmp_path / "r", ml, quick=True, simulate=False).html.read_text(encoding="utf-8")
+    model = html.split("<h2>1. Model</h2>", 1)[1].split("<h2>2.", 1)[0]
+    assert model.count("<th>operating point</th>") == 3 and "<th>default</th>" not in model
+    assert '<td class="l">pos</td><td class="l">m</td><td>0.5</td>' in model
+    assert '<td class="l">F</td><td class="l">N</td><td>1.5</td>' in model
+    assert "the control input F the controller's command there" in model

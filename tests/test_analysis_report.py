@@ -150,6 +150,23 @@ def test_robot_report_is_the_common_report_with_the_robot_sections(robot_data):
     assert html.split("<body>", 1)[1].strip().startswith('<p id="verdict"')
 
 
+def test_robot_model_tables_show_the_straight_line_point_not_the_layout_defaults(robot_data):
+    """The robot's state table: v = v_ref = 0.5 m/s and the ESO at its steady estimate, the values
+    linearised at (the layouts' defaults are 0; summary.json keeps them under "default")."""
+    from dmeda_ctrl.analysis.report_html import fmt
+
+    _, data = robot_data
+    point = data.summary["operating_point"]
+    states = {r["name"]: r["value"] for r in data.context["model"]["tables"]["states"]}
+    assert states["v"] == "0.5" and states["z1_v"] == "0.5" and states["omega"] == "0"
+    assert states == {k: fmt(v, 6) for k, v in point["x"].items()}
+    rows = data.summary["model_summary"]["states"]
+    assert [r["operating_point"] for r in rows] == list(point["x"].values())
+    assert all(r["default"] == 0.0 for r in rows) and rows[0]["operating_point"] == 0.5
+    params = data.summary["model_summary"]["parameters"]
+    assert [r["operating_point"] for r in params] == list(point["p"].values())
+
+
 def test_the_robot_first_line_follows_the_tracking_loop_verdict():
     """An unstable or marginal tracking loop says so on the first line, whatever the velocity loops say."""
     from dmeda_ctrl.analysis.report import _tracking_verdict
