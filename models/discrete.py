@@ -53,6 +53,7 @@ import numpy as np
 from dmeda_ctrl.errors import ModelError
 from dmeda_ctrl.options import require_choice, require_positive
 
+from .choices import FORMS, METHODS
 from .eso import ESODesign
 
 __all__ = [
@@ -69,10 +70,7 @@ __all__ = [
     "observer_advance",
 ]
 
-#: Discretisation methods of :func:`discretise_eso`.
-METHODS = ("zoh", "tustin", "euler")
-#: Observer forms: measurement used for the next sample (predictive) or for this one (current).
-FORMS = ("predictive", "current")
+# METHODS, FORMS: the discretisation methods of discretise_eso and the observer forms (.choices)
 
 
 def linear_combination(terms: Sequence[tuple[float, Any]]) -> Any:

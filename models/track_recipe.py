@@ -34,6 +34,7 @@ import numpy as np
 
 from dmeda_ctrl.errors import DivergenceError
 
+from .choices import LOOP_DURATION, ROBOT_DURATION
 from .input_disturbance import InputDisturbance
 
 __all__ = [
@@ -47,9 +48,7 @@ __all__ = [
     "loop_track",
 ]
 
-#: Simulated time without a duration [s]: the robot's (unless its reference file has one), a loop's.
-ROBOT_DURATION = 30.0
-LOOP_DURATION = 10.0
+# ROBOT_DURATION, LOOP_DURATION: the simulated time without a duration [s] (.choices)
 
 
 # --------------------------------------------------------------------------- the result

@@ -97,6 +97,28 @@ def test_the_top_level_offers_the_entry_points_lazily():
     assert out.stdout.strip() == "[]"
 
 
+#: Modules ``dmeda --help`` must not import: the parsers read their option values from
+#: :mod:`dmeda_ctrl.models.choices`, the modules defining the runs load when a command runs.
+HELP_UNLOADED = ("dmeda_ctrl.models.discrete", "dmeda_ctrl.models.track_recipe", "matplotlib", "control")
+
+
+def test_dmeda_help_builds_every_parser_without_the_run_modules():
+    """``dmeda --help`` imports every command module (each adds its parser) and stops there:
+    the option values come from ``models.choices``, not from the modules that run."""
+    parsers = ("dmeda_ctrl.commands.model_options", "dmeda_ctrl.commands.track", "dmeda_ctrl.commands.sweep",
+               "dmeda_ctrl.commands.track_model")  # fmt: skip
+    code = (
+        "import sys\nfrom dmeda_ctrl.cli import main\n"
+        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+        "print('LOADED', sorted(m for m in sys.argv[1:] if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, *HELP_UNLOADED, *parsers], capture_output=True, text=True, check=True
+    )
+    assert out.stdout.startswith("usage: dmeda")
+    assert out.stdout.strip().splitlines()[-1] == f"LOADED {sorted(parsers)}"
+
+
 @pytest.mark.parametrize(("old", "new"), sorted(MOVED_MODULES.items()))
 def test_a_renamed_modules_old_path_warns_and_is_the_new_module(old, new):
     """For one release the old path imports, warns naming the new one and yields the same objects

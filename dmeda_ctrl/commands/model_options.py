@@ -23,8 +23,8 @@ from typing import Any
 
 from ..cli import finite_float, nonnegative_int, positive_float
 from ..errors import ConfigError, ModelError
-from ..models.discrete import FORMS as DISCRETE_FORMS
-from ..models.discrete import METHODS
+from ..models.choices import FORMS as DISCRETE_FORMS
+from ..models.choices import METHODS
 from ..models.entry import ModelLoop, model_names, resolve_model
 from ..models.user_model import ControllerSpec, ModelConfig, load_model_config
 from . import config_from_args

@@ -29,7 +29,7 @@ import sys
 from ..cli import emit
 from ..errors import ConfigError
 from ..io import check_output_directory, output_directory
-from ..models.track_recipe import LOOP_DURATION, ROBOT_DURATION
+from ..models.choices import LOOP_DURATION, ROBOT_DURATION
 from .model_options import (
     RobotOption,
     add_model_arguments,

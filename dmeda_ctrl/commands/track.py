@@ -39,7 +39,7 @@ from ..cli import add_input_file, add_output_file, emit, nonnegative_int
 from ..config import ESOGains
 from ..errors import ConfigError
 from ..limits import check_limit
-from ..models.track_recipe import ROBOT_DURATION as _DEFAULT_DURATION
+from ..models.choices import ROBOT_DURATION as _DEFAULT_DURATION
 from .model_options import (
     DISCRETISATIONS,
     RobotOption,

@@ -14,7 +14,7 @@ import argparse
 from typing import Any
 
 from ..errors import ConfigError
-from ..models.track_recipe import LOOP_DURATION
+from ..models.choices import LOOP_DURATION
 from .model_options import (
     DISCRETISATIONS,
     check_loop_scenario,
