@@ -98,8 +98,17 @@ def test_the_top_level_offers_the_entry_points_lazily():
 
 
 #: Modules ``dmeda --help`` must not import: the parsers read their option values from
-#: :mod:`dmeda_ctrl.models.choices`, the modules defining the runs load when a command runs.
-HELP_UNLOADED = ("dmeda_ctrl.models.discrete", "dmeda_ctrl.models.track_recipe", "matplotlib", "control")
+#: :mod:`dmeda_ctrl.models.choices`, the modules defining the runs (and CasADi) load when a
+#: command runs.
+HELP_UNLOADED = (
+    "dmeda_ctrl.models.discrete",
+    "dmeda_ctrl.models.track_recipe",
+    "dmeda_ctrl.models.entry",
+    "dmeda_ctrl.models.user_model",
+    "casadi",
+    "matplotlib",
+    "control",
+)
 
 
 def test_dmeda_help_builds_every_parser_without_the_run_modules():

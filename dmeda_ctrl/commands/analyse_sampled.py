@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..cli import add_output_file, emit, positive_float
 from ..errors import AnalysisError
-from ..models.entry import ModelLoop
 from .model_options import DISCRETISATIONS, add_period_arguments, period_settings
+
+if TYPE_CHECKING:  # models.entry loads CasADi: not for the parser
+    from ..models.entry import ModelLoop
 
 __all__ = [
     "add_sampled_arguments",

@@ -19,15 +19,17 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..cli import finite_float, nonnegative_int, positive_float
 from ..errors import ConfigError, ModelError
 from ..models.choices import FORMS as DISCRETE_FORMS
-from ..models.choices import METHODS
-from ..models.entry import ModelLoop, model_names, resolve_model
-from ..models.user_model import ControllerSpec, ModelConfig, load_model_config
+from ..models.choices import METHODS, MODEL_NAMES
 from . import config_from_args
+
+if TYPE_CHECKING:  # models.entry and models.user_model load CasADi: imported when a command runs
+    from ..models.entry import ModelLoop
+    from ..models.user_model import ControllerSpec
 
 __all__ = [
     "DEFAULT_DISCRETISATION",
@@ -116,7 +118,7 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
         "--model",
         default="robot",
         metavar="NAME|FILE.py:FUNC",
-        help=f"the system: a built-in ({', '.join(model_names())}; default robot) or FILE.py:FUNC "
+        help=f"the system: a built-in ({', '.join(MODEL_NAMES)}; default robot) or FILE.py:FUNC "
         "returning a closed loop or a model",
     )
     g.add_argument(
@@ -408,6 +410,8 @@ def controller_from_args(args: argparse.Namespace) -> ControllerSpec:
     ControllerSpec
         Only the options given on the command line are set.
     """
+    from ..models.user_model import ControllerSpec
+
     return ControllerSpec(
         output=getattr(args, "output", None),
         control_input=getattr(args, "control_input", None),
@@ -450,6 +454,8 @@ def model_from_args(args: argparse.Namespace) -> ModelLoop:
     ModelError
         Bad options, a bad model file or configuration (exit status 2).
     """
+    from ..models.entry import resolve_model
+
     if is_robot_args(args):
         return resolve_model(
             "robot",
@@ -479,6 +485,8 @@ def model_request(args: argparse.Namespace) -> dict[str, Any]:
     dict
         ``controller``, ``parameters``, ``x0``, ``u0``, ``trim``.
     """
+    from ..models.user_model import ModelConfig, load_model_config
+
     path: Any = getattr(args, "config", None)
     cfg = load_model_config(path) if path else ModelConfig()
     return {
