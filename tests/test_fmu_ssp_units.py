@@ -114,3 +114,90 @@ def test_a_conversion_block_sits_in_each_converted_connection():
         conversion_blocks(
             {("a.y", "b.u"): (2.0, 0.0)}, connections, set(), linear={("a.y", "b.u"): (2.0, 0.0)}
         )
+
+
+def _feedthrough_ssd(folder: Path, source: str, target: str, units: tuple[str, str] = ("m", "mm")) -> Path:
+    """Two FMI 3 Feedthrough FMUs: a.<source> (unit units[0], its input bound to 1.2345678) ->
+    b.<target> (unit units[1]), the units given by the SSD (the FMU declares none)."""
+    import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
+
+    (folder / "ft.fmu").write_bytes(cache.reference_fmu("Feedthrough", 3).read_bytes())
+    ns = f'xmlns:ssd="{SSD}" xmlns:ssc="{SSC}" xmlns:ssv="{NAMESPACES["ssv"]}"'
+    bound = source.replace("output", "input")
+    value = (
+        "<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>"
+        f'<ssv:ParameterSet version="1.0" name="p"><ssv:Parameters><ssv:Parameter name="{bound}">'
+        '<ssv:Real value="1.2345678"/></ssv:Parameter></ssv:Parameters></ssv:ParameterSet>'
+        "</ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>"
+    )
+
+    def connector(name: str, kind: str, unit: str) -> str:
+        return f'<ssd:Connectors><ssd:Connector name="{name}" kind="{kind}"><ssc:Real unit="{unit}"/></ssd:Connector></ssd:Connectors>'
+
+    text = f"""<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription {ns} version="1.0" name="f32">
+  <ssd:System name="top">
+    <ssd:Elements>
+      <ssd:Component name="a" source="ft.fmu">{connector(source, "output", units[0])}{value}</ssd:Component>
+      <ssd:Component name="b" source="ft.fmu">{connector(target, "input", units[1])}</ssd:Component>
+    </ssd:Elements>
+    <ssd:Connections>
+      <ssd:Connection startElement="a" startConnector="{source}" endElement="b" endConnector="{target}"/>
+    </ssd:Connections>
+  </ssd:System>
+  {UNITS.replace(f' xmlns:ssd="{SSD}" xmlns:ssc="{SSC}"', "")}
+</ssd:SystemStructureDescription>"""
+    path = folder / "f32.ssd"
+    path.write_text(text)
+    return path
+
+
+def test_a_float32_connection_converts_its_units_and_rounds_to_float32(tmp_path):
+    """FMI 3 Feedthrough, Float32 m -> Float32 mm: the single-precision value read exactly, times
+    1000 in double, rounded to Float32 when set on b (as FMI sets a Float32): b's Float32 output is
+    np.float32(1000 * float64(a)) bitwise, and that rounding is visible (not the double)."""
+    from dmeda_ctrl.fmu.systemfile import load_system
+
+    path = _feedthrough_ssd(tmp_path, "Float32_continuous_output", "Float32_continuous_input")
+    system, _ = load_system(path)
+    with system:
+        block = system.blocks["unit_1"]
+        assert block.variables["u"].type == block.variables["y"].type == "Float32"
+        factor = block.unit_conversion[2]
+        assert factor == pytest.approx(1000.0, rel=1e-15)
+        res = system.run(0.03, 0.01)
+    a = res.outputs["a.Float32_continuous_output"]
+    b = res.outputs["b.Float32_continuous_output"]
+    assert a.dtype == b.dtype == np.float32 and np.all(a == np.float32(1.2345678))
+    expected = np.float32(factor * a.astype(np.float64))
+    assert np.array_equal(b, expected)
+    assert np.array_equal(
+        res.outputs["unit_1.y"], factor * a.astype(np.float64)
+    )  # the double, before rounding
+    assert float(b[0]) != float(res.outputs["unit_1.y"][0])  # the rounding to Float32 happened
+
+
+@pytest.mark.parametrize(
+    ("source", "target", "match"),
+    [
+        (
+            "Float32_continuous_output",
+            "Float64_continuous_input",
+            r"type mismatch \(a.Float32_continuous_output is Float32, b.Float64_continuous_input is "
+            r"Float64\); the unit conversion computes in double precision, but a connection joins",
+        ),
+        (
+            "Int32_output",
+            "Int32_input",
+            "a unit conversion applies to Float64/Float32 \\(Real\\) variables, a.Int32_output is Int32",
+        ),
+    ],
+)
+def test_a_conversion_between_other_types_is_refused_saying_why(tmp_path, source, target, match):
+    from dmeda_ctrl.fmu.systemfile import load_system
+
+    path = _feedthrough_ssd(tmp_path, source, target)
+    if source.startswith("Int"):  # an integer binding
+        path.write_text(path.read_text().replace('<ssv:Real value="1.2345678"/>', '<ssv:Integer value="3"/>'))
+    with pytest.raises(FMUInputError, match=rf"^f32.ssd: connection a.{source} -> b.{target}: {match}"):
+        load_system(path)

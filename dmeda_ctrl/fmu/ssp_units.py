@@ -12,6 +12,13 @@ of one dimension. Where they differ by a factor or offset (``m`` and ``mm``, ``K
 native block ``unit_<k>`` (``y = factor·u + offset``, direct feedthrough, so the value of the
 same communication point) is put in the connection (:func:`conversion_blocks`); a TOML
 system refuses the connection naming the conversion (its values pass as they are).
+The block takes the type of the connection it sits in: between two ``Float32`` variables
+(FMI 3) it reads the single-precision value (exactly, as a double), converts it in double
+precision and the value is rounded to ``Float32`` when it is set on the target, as FMI
+sets a ``Float32``; its own recorded output ``unit_<k>.y`` is that double before the
+rounding. A conversion between variables of different types (``Float32`` to ``Float64``)
+is refused as any connection between them is, and so is one on a variable that is not a
+``Float32``/``Float64`` (units convert real numbers).
 Incompatible units (``m`` and ``s``) and units defined nowhere are refused, named.
 
 Definitions are looked up in the SSD's ``ssd:Units``, then in the FMUs' ``UnitDefinitions``,
@@ -29,7 +36,7 @@ import casadi as ca
 
 from dmeda_ctrl.errors import FMUInputError
 
-from .blocks import Block, FMUBlock
+from .blocks import Block, FMUBlock, Port
 from .native import NativeBlock
 from .ssp_values import child, children
 from .units import BaseUnit, parse_unit
@@ -233,11 +240,38 @@ def _free_name(taken: set[str]) -> str:
     return f"unit_{k}"
 
 
+_REAL_TYPES = ("Float64", "Float32")
+
+
+def _real_type(blocks: Mapping[str, Block], src: str, dst: str, kind: str) -> str:
+    """The type of the connection *src* -> *dst* a conversion sits in (both ends' type)."""
+    types = []
+    for end in (src, dst):
+        inst, _, var = end.partition(".")
+        port = blocks[inst].variables.get(var) if inst in blocks else None
+        types.append(port.type if port is not None else "Float64")
+    what = "unit conversion" if kind == "unit" else "ssc:LinearTransformation"
+    bad = [(e, t) for e, t in zip((src, dst), types) if t not in _REAL_TYPES]
+    if bad:
+        raise FMUInputError(
+            f"connection {src} -> {dst}: a {what} applies to Float64/Float32 (Real) variables, "
+            f"{bad[0][0]} is {bad[0][1]}"
+        )
+    if types[0] != types[1]:
+        raise FMUInputError(
+            f"connection {src} -> {dst}: type mismatch ({src} is {types[0]}, {dst} is {types[1]}); "
+            f"the {what} computes in double precision, but a connection joins variables of one "
+            "type (connect Float32 to Float32, Float64 to Float64)"
+        )
+    return types[0]
+
+
 def conversion_blocks(
     conversions: Mapping[tuple[str, str], Conversion],
     connections: Sequence[tuple[str, str]],
     taken: set[str],
     linear: Mapping[tuple[str, str], Conversion] | None = None,
+    ends: Mapping[str, Block] | None = None,
 ) -> tuple[list[NativeBlock], list[tuple[str, str]]]:
     """A native block ``y = factor·u + offset`` in each converted or transformed connection.
 
@@ -252,12 +286,21 @@ def conversion_blocks(
     linear : mapping, optional
         The connections' ``ssc:LinearTransformation`` elements (:attr:`SystemSpec.transformations`);
         a connection cannot have both.
+    ends : mapping, optional
+        Instance -> opened block: the block's ports take the type of the connection's ends
+        (``Float32`` between two ``Float32`` variables; default ``Float64``).
 
     Returns
     -------
     tuple
         ``(blocks, connections)``: the conversion blocks (direct feedthrough: the value of
         the same communication point, converted) and the connections through them.
+
+    Raises
+    ------
+    FMUInputError
+        A connection with both a unit conversion and a linear transformation, or a converted
+        connection whose ends are not both ``Float64`` or both ``Float32``.
     """
     linear = linear or {}
     both = [c for c in connections if c in conversions and c in linear]
@@ -274,11 +317,14 @@ def conversion_blocks(
             out.append((src, dst))
             continue
         factor, offset = conversions.get((src, dst)) or linear[(src, dst)]
+        kind_type = _real_type(ends or {}, src, dst, kind)
         name = _free_name(taken)
         x, u, t, p = ca.SX(0, 1), ca.SX.sym("u"), ca.SX.sym("t"), ca.SX(0, 1)
         y = factor * u + offset if offset else factor * u
         function = ca.Function(name, [x, u, t, p], [y, x])
         block = NativeBlock(name, function, inputs=["u"], outputs=["y"])
+        block.variables["u"] = Port("u", type=kind_type, causality="input")
+        block.variables["y"] = Port("y", type=kind_type, causality="output")
         block.unit_conversion = (src, dst, factor, offset, kind)  # type: ignore[attr-defined]
         blocks.append(block)
         out += [(src, f"{name}.u"), (f"{name}.y", dst)]

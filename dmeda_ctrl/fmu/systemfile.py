@@ -257,7 +257,7 @@ def build_system(spec: SystemSpec, config: Any = None, **overrides: Any) -> Syst
         conversions = check_units(by_name, spec, convert=spec.source.suffix.lower() in (".ssd", ".ssp"))
         try:
             converters, connections = conversion_blocks(
-                conversions, spec.connections, set(by_name), spec.transformations
+                conversions, spec.connections, set(by_name), spec.transformations, by_name
             )
         except FMUInputError as exc:
             raise FMUInputError(f"{where}: {exc}") from None
