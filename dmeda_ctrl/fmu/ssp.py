@@ -61,7 +61,7 @@ from .reader import _DECODE_ERRORS, check_archive_sizes, check_members
 from .ssp_export import MASTER_ANNOTATION
 from .ssp_units import read_unit_definitions
 from .ssp_values import binding_values, child, children, factor_offset, local, parse_xml, resolve_source
-from .systemspec import SystemSpec
+from .systemspec import SspConnector, SspSystem, SystemSpec
 
 __all__ = ["read_ssp", "read_ssd", "SEPARATOR"]
 
@@ -93,20 +93,30 @@ class _Tree:
     layered: list[tuple[int, str, Any]] = field(default_factory=list)
     pending: list[tuple[tuple[str, ...], str, Any]] = field(default_factory=list)
     transforms: dict[tuple[_Node, _Node], _Linear] = field(default_factory=dict)
+    nodes: dict[tuple[str, ...], SspSystem] = field(default_factory=dict)
 
 
 def _label(path: tuple[str, ...]) -> str:
     return ".".join(path)
 
 
-def _connector_units(el: ET.Element) -> dict[str, str | None]:
-    """Connector name -> the unit of its ``ssc:Real`` (None: none declared)."""
-    out: dict[str, str | None] = {}
+_CONNECTOR_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
+
+
+def _connector_list(el: ET.Element) -> list[SspConnector]:
+    """The ``ssd:Connector``\\ s of *el*: name, kind, ``ssc:`` type and the unit of an ``ssc:Real``."""
+    out = []
     holder = child(el, "Connectors")
     for c in children(holder, "Connector") if holder is not None else []:
-        real = child(c, "Real")
-        out[c.get("name", "")] = real.get("unit") if real is not None else None
+        typed = next((t for t in c if local(t.tag) in _CONNECTOR_TYPES), None)
+        kind, attrs = (local(typed.tag), dict(typed.attrib)) if typed is not None else (None, {})
+        out.append(SspConnector(c.get("name", ""), c.get("kind"), kind, attrs))
     return out
+
+
+def _connector_units(el: ET.Element) -> dict[str, str | None]:
+    """Connector name -> the unit of its ``ssc:Real`` (None: none declared)."""
+    return {c.name: c.unit for c in _connector_list(el)}
 
 
 def _component(tree: _Tree, el: ET.Element, path: tuple[str, ...], name: str) -> str:
@@ -132,13 +142,15 @@ def _component(tree: _Tree, el: ET.Element, path: tuple[str, ...], name: str) ->
     return inst
 
 
-def _walk(tree: _Tree, system: ET.Element, path: tuple[str, ...]) -> None:
+def _walk(tree: _Tree, system: ET.Element, path: tuple[str, ...]) -> SspSystem:
     """Collect the components, connectors, connections and bindings of *system* and below."""
     if len(path) > MAX_DEPTH:
         raise FMUInputError(
             f"{tree.where}: system {_label(path[:3])}... is nested more than {MAX_DEPTH} systems deep"
         )
-    tree.connectors[path] = _connector_units(system)
+    node = SspSystem(path[-1], _connector_list(system))
+    tree.nodes[path] = node
+    tree.connectors[path] = {c.name: c.unit for c in node.connectors}
     elements: dict[str, str | None] = {}
     tree.elements[path] = elements
     holder = child(system, "Elements")
@@ -151,14 +163,16 @@ def _walk(tree: _Tree, system: ET.Element, path: tuple[str, ...]) -> None:
             raise FMUInputError(f"{tree.where}: an element of system {_label(path)!r} {problem}")
         if kind == "System":
             elements[name] = None
-            _walk(tree, el, path + (name,))
+            node.elements.append((name, _walk(tree, el, path + (name,))))
         else:
             elements[name] = _component(tree, el, path, name)
+            node.elements.append((name, elements[name]))
     values = binding_values(
         child(system, "ParameterBindings"), tree.base, f"system {_label(path)}", tree.where
     )
     tree.pending.extend((path, k, v) for k, v in values.items())
     _connections(tree, system, path)
+    return node
 
 
 def _endpoint(
@@ -203,6 +217,7 @@ def _connections(tree: _Tree, system: ET.Element, path: tuple[str, ...]) -> None
             tree.transforms[(start, end)] = factor_offset(
                 linear, f"{tree.where}: {what}: ssc:LinearTransformation factor and offset"
             )
+        tree.nodes[path].connections.append((*a, *b, tree.transforms.get((start, end))))
         if start not in tree.edges:
             tree.starts.append(start)
         tree.edges.setdefault(start, []).append(end)
@@ -269,9 +284,14 @@ def _resolve_connections(tree: _Tree) -> None:
                 )
 
 
-def _bound(tree: _Tree, path: tuple[str, ...], name: str) -> list[tuple[str, _Linear | None]]:
+#: What a binding sets: ``instance.variable`` names with the transformations on the way, and
+#: the system connector bound (None: a variable of a component).
+_Targets = tuple[list[tuple[str, "_Linear | None"]], "_Node | None"]
+
+
+def _bound(tree: _Tree, path: tuple[str, ...], name: str) -> _Targets:
     """The ``instance.variable`` names a binding *name* of the system at *path* sets (with the
-    transformation of the connections the value passes)."""
+    transformation of the connections the value passes), and the connector it binds."""
     if name in tree.connectors[path]:
         node = ("s", path, name)
         reached = _reach(tree, node)
@@ -282,12 +302,12 @@ def _bound(tree: _Tree, path: tuple[str, ...], name: str) -> list[tuple[str, _Li
             raise FMUInputError(
                 f"{tree.where}: binding {name!r} of system {_label(path)!r}: the connector feeds no component"
             )
-        return targets
+        return targets, node
     first, dot, rest = name.partition(".")
     elements = tree.elements[path]
     if dot and first in elements:
         inst = elements[first]
-        return [(f"{inst}.{rest}", None)] if inst is not None else _bound(tree, path + (first,), rest)
+        return ([(f"{inst}.{rest}", None)], None) if inst is not None else _bound(tree, path + (first,), rest)
     choices = list(tree.connectors[path]) + [f"{e}." for e in elements]
     close = difflib.get_close_matches(name, choices, n=1)
     hint = f" (did you mean {close[0]!r}?)" if close else ""
@@ -408,10 +428,17 @@ def read_ssd(path: str | os.PathLike[str], base: Path | None = None) -> SystemSp
     spec.unit_definitions = read_unit_definitions(child(root, "Units"), where)
     tree = _Tree(where, base or path.resolve().parent, spec)
     _walk(tree, system, (system.get("name") or "root",))
-    for path_, name, value in tree.pending:
-        for key, linear in _bound(tree, path_, name):
-            tree.layered.append((len(path_), key, _transformed(value, linear, f"{where}: binding {name!r}")))
+    for path_, name, value in tree.pending:  # inner systems first: the outer binding of a connector wins
+        targets, node = _bound(tree, path_, name)
+        delivered = {}
+        for key, linear in targets:
+            delivered[key] = _transformed(value, linear, f"{where}: binding {name!r}")
+            tree.layered.append((len(path_), key, delivered[key]))
+        if node is not None:
+            transformed = any(linear is not None for _, linear in targets)
+            tree.nodes[node[1]].bound[node[2]] = (value, delivered, transformed)
     _resolve_connections(tree)
+    spec.structure = tree.nodes[next(iter(tree.nodes))]
     for _, key, value in sorted(tree.layered, key=lambda t: -t[0]):  # inner first: the outer overrides
         spec.bindings[key] = value
     return spec

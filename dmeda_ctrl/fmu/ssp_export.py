@@ -34,8 +34,8 @@ import math
 import numbers
 import os
 import zipfile
-from collections.abc import Mapping
-from dataclasses import fields
+from collections.abc import Collection, Mapping
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 from xml.sax.saxutils import quoteattr
@@ -47,7 +47,9 @@ from dmeda_ctrl.io import atomic_path, check_output_file
 
 from .blocks import Block, FMUBlock
 from .reader import _select_interface
+from .ssp_nested import check_structure, connector_values, covered, extra_connectors
 from .ssp_values import NAMESPACES
+from .systemspec import SspConnector, SspSystem
 from .units import parse_unit
 
 __all__ = ["write_ssp", "ssd_text", "MASTER_ANNOTATION", "OSP_NAMESPACE", "DMEDA_NAMESPACE"]
@@ -59,6 +61,39 @@ DMEDA_NAMESPACE = "urn:dmeda-ctrl:ssp:1"
 MASTER_ANNOTATION = "dmeda-ctrl.master"
 
 _SSC_TYPES = {"Float64": "Real", "Float32": "Real", "Boolean": "Boolean", "String": "String"}
+
+
+@dataclass
+class _Parts:
+    """What the writers of one SSD share: the FMU blocks, their archive members, the units
+    the SSD gave their connectors, the values per instance, the bound system connectors."""
+
+    blocks: Mapping[str, FMUBlock]
+    resources: Mapping[str, str]
+    declared: Mapping[str, str]
+    values: dict[str, dict[str, Any]] = field(default_factory=dict)
+    bound: dict[tuple[str, ...], dict[str, Any]] = field(default_factory=dict)
+    covered: set[str] = field(default_factory=set)
+    extra: dict[str, set[str]] = field(default_factory=dict)
+
+    def used_units(self, structure: SspSystem | None) -> set[str]:
+        """The units of the connectors written (components and, nested, systems)."""
+        used = {
+            u
+            for b in self.blocks.values()
+            for n, k in _connector_names(b, self.extra.get(b.name, ())).items()
+            if k == "Real" and (u := _unit(b, n, self.declared))
+        }
+
+        def visit(node: SspSystem) -> None:
+            used.update(c.unit for c in node.connectors if c.unit)
+            for _, el in node.elements:
+                if isinstance(el, SspSystem):
+                    visit(el)
+
+        if structure is not None:
+            visit(structure)
+        return used
 
 
 def _attrs(**kw: Any) -> str:
@@ -80,11 +115,17 @@ def _typed(value: Any, what: str) -> str:
     raise FMUInputError(f"SSP export: {what}: {value!r} has no SSP 1.0 form (scalars only, no arrays)")
 
 
-def _connector_names(block: FMUBlock) -> dict[str, str]:
-    """Input/output name -> its ``ssc:`` type, for the scalars SSP 1.0 can type."""
+#: Connector kinds of SSP 1.0 a variable's causality gives.
+_KINDS = ("input", "output", "parameter", "calculatedParameter")
+
+
+def _connector_names(block: FMUBlock, extra: Collection[str] = ()) -> dict[str, str]:
+    """Input/output name (and the *extra* variables connections name) -> its ``ssc:`` type,
+    for the scalars SSP 1.0 can type."""
     out = {}
     for name, port in block.variables.items():
-        if port.causality not in ("input", "output") or port.shape:
+        wanted = port.causality in ("input", "output") or (name in extra and port.causality in _KINDS)
+        if not wanted or port.shape:
             continue
         kind = _SSC_TYPES.get(port.type, "Integer" if port.type.startswith(("Int", "UInt")) else None)
         if kind is not None:
@@ -92,16 +133,25 @@ def _connector_names(block: FMUBlock) -> dict[str, str]:
     return out
 
 
-def _unit(block: FMUBlock, name: str) -> str | None:
+def _unit(block: FMUBlock, name: str, declared: Mapping[str, str] | None = None) -> str | None:
+    """The FMU's unit of *name*, else the one the SSD it came from gave the connector."""
     v = block.handle.variables[name]
-    return v.unit or getattr(v.declaredType, "unit", None) or None
+    own = v.unit or getattr(v.declaredType, "unit", None)
+    return own or (declared or {}).get(f"{block.name}.{name}") or None
 
 
-def _connectors(block: FMUBlock) -> list[str]:
+def _connectors(block: FMUBlock, declared: Mapping[str, str], extra: Collection[str] = ()) -> list[str]:
+    names = _connector_names(block, extra)
+    missing = sorted(set(extra) - set(names))
+    if missing:
+        raise FMUInputError(
+            f"SSP export: {block.name}.{missing[0]} is connected but has no SSP 1.0 connector "
+            "(arrays, Binary and Clock variables, locals have none)"
+        )
     out = []
-    for name, kind in _connector_names(block).items():
+    for name, kind in names.items():
         port = block.variables[name]
-        unit = _unit(block, name) if kind == "Real" else None
+        unit = _unit(block, name, declared) if kind == "Real" else None
         out.append(
             f"<ssd:Connector{_attrs(name=name, kind=port.causality)}><ssc:{kind}{_attrs(unit=unit)}/></ssd:Connector>"
         )
@@ -111,19 +161,16 @@ def _connectors(block: FMUBlock) -> list[str]:
 _BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
-def _units(blocks: Mapping[str, FMUBlock]) -> list[str]:
-    """``ssd:Units``: the connectors' units with their SI base units, from the FMUs' definitions
-    (else the toolbox's notation, :func:`~dmeda_ctrl.fmu.units.parse_unit`)."""
-    used = sorted(
-        {
-            u
-            for b in blocks.values()
-            for n, k in _connector_names(b).items()
-            if k == "Real" and (u := _unit(b, n))
-        }
-    )
+def _units(blocks: Mapping[str, FMUBlock], used: Collection[str], ssd: Mapping[str, Any]) -> list[str]:
+    """``ssd:Units``: the connectors' units with their SI base units, from the definitions of the
+    SSD the system came from (*ssd*), the FMUs' (else the toolbox's notation,
+    :func:`~dmeda_ctrl.fmu.units.parse_unit`)."""
     lines = []
-    for name in used:
+    for name in sorted(used):
+        if name in ssd:
+            exps, factor, offset = list(ssd[name][0]), ssd[name][1], ssd[name][2]
+            lines.append(_unit_xml(name, exps, factor, offset))
+            continue
         base = next(
             (
                 u.baseUnit
@@ -142,23 +189,28 @@ def _units(blocks: Mapping[str, FMUBlock]) -> list[str]:
             except FMUInputError:
                 continue  # defined nowhere: the name alone, as the FMU has it
             exps, factor, offset = list(parsed.exponents), parsed.factor, 0.0
-        attrs: dict[str, Any] = {k: e for k, e in zip(_BASE, exps) if e}
-        attrs.update({"factor": repr(factor)} if factor != 1.0 else {})
-        attrs.update({"offset": repr(offset)} if offset != 0.0 else {})
-        lines.append(f"<ssc:Unit{_attrs(name=name)}><ssc:BaseUnit{_attrs(**attrs)}/></ssc:Unit>")
+        lines.append(_unit_xml(name, exps, factor, offset))
     return ["<ssd:Units>", *lines, "</ssd:Units>"] if lines else []
 
 
-def _bindings(inst: str, values: Mapping[str, Any]) -> list[str]:
+def _unit_xml(name: str, exps: list[int], factor: float, offset: float) -> str:
+    attrs: dict[str, Any] = {k: e for k, e in zip(_BASE, exps) if e}
+    attrs.update({"factor": repr(factor)} if factor != 1.0 else {})
+    attrs.update({"offset": repr(offset)} if offset != 0.0 else {})
+    return f"<ssc:Unit{_attrs(name=name)}><ssc:BaseUnit{_attrs(**attrs)}/></ssc:Unit>"
+
+
+def _bindings(label: str, values: Mapping[str, Any], name: str | None = None) -> list[str]:
+    """Inline ``ssd:ParameterBindings`` of *values* (*label*: the element, for messages)."""
     if not values:
         return []
     items = [
-        f"<ssv:Parameter{_attrs(name=k)}>{_typed(v, f'{inst}.{k}')}</ssv:Parameter>"
+        f"<ssv:Parameter{_attrs(name=k)}>{_typed(v, f'{label}.{k}')}</ssv:Parameter>"
         for k, v in values.items()
     ]
     return [
         "<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>",
-        f'<ssv:ParameterSet version="1.0"{_attrs(name=f"{inst}_values")}><ssv:Parameters>',
+        f'<ssv:ParameterSet version="1.0"{_attrs(name=f"{name or label}_values")}><ssv:Parameters>',
         *items,
         "</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>",
     ]
@@ -237,24 +289,126 @@ def _resources(blocks: Mapping[str, FMUBlock]) -> dict[str, tuple[str, Path]]:
     return out
 
 
-def _connections(system: Any) -> list[tuple[str, str, str]]:
-    """``(source, target, transformation XML)``: a conversion block as the connection it
-    converts (a unit conversion comes back from the units, a linear transformation is written)."""
+#: A connection of the system as SSP writes it: source, target, the conversion block's
+#: ``(factor, offset)`` (None: none) and its kind (``"unit"``, ``"linear"``, None).
+_Plain = tuple[str, str, "tuple[float, float] | None", "str | None"]
+
+
+def _connections(system: Any) -> list[_Plain]:
+    """The connections with each conversion block as the connection it converts."""
     converted = {n: b.unit_conversion for n, b in system.blocks.items() if hasattr(b, "unit_conversion")}
-    out = []
+    out: list[_Plain] = []
     for c in system.connections:
         inst = c.target.partition(".")[0]
         if inst in converted:
             src, dst, factor, offset, kind = converted[inst]
-            linear = (
-                f'<ssc:LinearTransformation factor="{factor!r}" offset="{offset!r}"/>'
-                if kind == "linear"
-                else ""
-            )
-            out.append((src, dst, linear))
+            out.append((src, dst, (factor, offset), kind))
         elif c.source.partition(".")[0] not in converted:
-            out.append((c.source, c.target, ""))
+            out.append((c.source, c.target, None, None))
     return out
+
+
+def _linear_xml(linear: tuple[float, float] | None) -> str:
+    if linear is None:
+        return ""
+    return f'<ssc:LinearTransformation factor="{float(linear[0])!r}" offset="{float(linear[1])!r}"/>'
+
+
+def _connection_xml(a: str | None, ca: str, b: str | None, cb: str, linear: str) -> str:
+    attrs = _attrs(startElement=a or None, startConnector=ca, endElement=b or None, endConnector=cb)
+    return f"<ssd:Connection{attrs}>{linear}</ssd:Connection>" if linear else f"<ssd:Connection{attrs}/>"
+
+
+def _component(
+    name: str, block: FMUBlock, source: str, values: Mapping[str, Any], parts: _Parts
+) -> list[str]:
+    head = f'<ssd:Component{_attrs(name=name)} type="application/x-fmu-sharedlibrary"{_attrs(source=source)}>'
+    connectors = _connectors(block, parts.declared, parts.extra.get(block.name, ()))
+    return [
+        head,
+        "<ssd:Connectors>",
+        *connectors,
+        "</ssd:Connectors>",
+        *_bindings(block.name, values, name),
+    ] + ["</ssd:Component>"]
+
+
+def _system_connector(c: SspConnector) -> str:
+    typed = f"<ssc:{c.type}{_attrs(**c.attributes)}/>" if c.type else ""
+    return f"<ssd:Connector{_attrs(name=c.name, kind=c.kind)}>{typed}</ssd:Connector>"
+
+
+def _nested_system(node: SspSystem, path: tuple[str, ...], parts: _Parts) -> list[str]:
+    """The ``ssd:System`` *node* as it was read: its connectors, the values bound to them, its
+    components and systems, its connections (with their linear transformations)."""
+    label = ".".join(path) or node.name
+    lines = [f"<ssd:System{_attrs(name=node.name)}>"]
+    if node.connectors:
+        lines += ["<ssd:Connectors>", *(_system_connector(c) for c in node.connectors), "</ssd:Connectors>"]
+    lines += _bindings(label, parts.bound.get(path, {}), node.name)
+    lines.append("<ssd:Elements>")
+    for name, el in node.elements:
+        if isinstance(el, SspSystem):
+            lines += _nested_system(el, path + (name,), parts)
+        else:
+            lines += _component(name, parts.blocks[el], parts.resources[el], parts.values[el], parts)
+    lines.append("</ssd:Elements>")
+    if node.connections:
+        lines.append("<ssd:Connections>")
+        lines += [_connection_xml(a, ca, b, cb, _linear_xml(t)) for a, ca, b, cb, t in node.connections]
+        lines.append("</ssd:Connections>")
+    lines.append("</ssd:System>")
+    return lines
+
+
+def _structure(spec: Any, nested: bool | None) -> SspSystem | None:
+    """The nested systems to write (None: write one flat system)."""
+    structure = getattr(spec, "structure", None)
+    if nested is False:
+        return None
+    if structure is None or not structure.hierarchical:
+        if nested:
+            raise FMUInputError(
+                "SSP export: nested=True, but the system was not read from an SSD with nested systems "
+                "(or connectors of its systems); there is no hierarchy to write"
+            )
+        return None
+    return structure
+
+
+def _check_structure(system: Any, spec: Any, blocks: Mapping[str, FMUBlock]) -> None:
+    conns = {}
+    for src, dst, linear, kind in _connections(system):
+        conns[(src, dst)] = linear if kind == "linear" else None
+    check_structure(spec, blocks, conns)
+
+
+def _flat_system(system: Any, name: str, parts: _Parts) -> list[str]:
+    """One ``ssd:System`` of every FMU block, the connections between component connectors."""
+    blocks = parts.blocks
+    lines = [f"<ssd:System{_attrs(name=name)}><ssd:Elements>"]
+    for inst, b in blocks.items():
+        lines += _component(inst, b, parts.resources[inst], parts.values[inst], parts)
+    lines.append("</ssd:Elements><ssd:Connections>")
+    kinds = {f"{inst}.{n}": k for inst, b in blocks.items() for n, k in _connector_names(b).items()}
+    united = {
+        e
+        for e, k in kinds.items()
+        if k == "Real" and _unit(blocks[e.partition(".")[0]], e.partition(".")[2], parts.declared)
+    }
+    for source, target, linear, kind in _connections(system):
+        for end in (source, target):
+            if end not in kinds:
+                raise FMUInputError(
+                    f"SSP export: connection {source} -> {target}: {end} has no SSP 1.0 connector "
+                    "(arrays, Binary and Clock variables have none)"
+                )
+        if kind == "unit" and {source, target} <= united:
+            linear = None  # the units written give the conversion again
+        (si, _, sv), (ti, _, tv) = source.partition("."), target.partition(".")
+        lines.append(_connection_xml(si, sv, ti, tv, _linear_xml(linear)))
+    lines.append("</ssd:Connections></ssd:System>")
+    return lines
 
 
 def ssd_text(
@@ -264,6 +418,7 @@ def ssd_text(
     step: float | None = None,
     start_time: float = 0.0,
     name: str = "system",
+    nested: bool | None = None,
 ) -> str:
     """The ``SystemStructure.ssd`` of *system* (FMU blocks only).
 
@@ -278,7 +433,10 @@ def ssd_text(
     start_time : float
         Start time [s].
     name : str
-        Name of the description and of its system.
+        Name of the description and of its (flat) system.
+    nested : bool or None
+        Write the nested systems of the SSD the system was read from (None: when it had any;
+        True: refuse without; False: one flat system).
 
     Returns
     -------
@@ -286,39 +444,31 @@ def ssd_text(
         The XML text.
     """
     blocks = _fmu_blocks(system)
+    spec = getattr(system, "spec", None)
+    structure = _structure(spec, nested)
+    merged = {**system.parameters, **system.start}
+    parts = _Parts(blocks, resources, getattr(spec, "units", None) or {})
+    if structure is not None:
+        _check_structure(system, spec, blocks)
+        parts.bound = connector_values(structure, merged)
+        parts.covered = covered(structure, parts.bound)
+        parts.extra = extra_connectors(structure)
     values: dict[str, dict[str, Any]] = {inst: {} for inst in blocks}
-    for key, value in {**system.parameters, **system.start}.items():
+    for key, value in merged.items():
         inst, _, var = key.partition(".")
-        values.setdefault(inst, {})[var] = value
+        if key not in parts.covered:
+            values.setdefault(inst, {})[var] = value
+    parts.values = values
     ns = "".join(f' xmlns:{p}="{uri}"' for p, uri in NAMESPACES.items() if p != "ssm")
     ns += f' xmlns:osp="{OSP_NAMESPACE}" xmlns:dmeda="{DMEDA_NAMESPACE}"'
     lines = ['<?xml version="1.0" encoding="UTF-8"?>']
     lines.append(
         f'<ssd:SystemStructureDescription{ns}{_attrs(version="1.0", name=name)} generationTool="dmeda_ctrl">'
     )
-    lines.append(f"<ssd:System{_attrs(name=name)}><ssd:Elements>")
-    for inst, b in blocks.items():
-        lines.append(
-            f'<ssd:Component{_attrs(name=inst)} type="application/x-fmu-sharedlibrary"{_attrs(source=resources[inst])}>'
-        )
-        lines += ["<ssd:Connectors>", *_connectors(b), "</ssd:Connectors>", *_bindings(inst, values[inst])]
-        lines.append("</ssd:Component>")
-    lines.append("</ssd:Elements><ssd:Connections>")
-    declared = {f"{inst}.{n}" for inst, b in blocks.items() for n in _connector_names(b)}
-    for source, target, linear in _connections(system):
-        for end in (source, target):
-            if end not in declared:
-                raise FMUInputError(
-                    f"SSP export: connection {source} -> {target}: {end} has no SSP 1.0 connector "
-                    "(arrays, Binary and Clock variables have none)"
-                )
-        (si, _, sv), (ti, _, tv) = source.partition("."), target.partition(".")
-        attrs = _attrs(startElement=si, startConnector=sv, endElement=ti, endConnector=tv)
-        lines.append(
-            f"<ssd:Connection{attrs}>{linear}</ssd:Connection>" if linear else f"<ssd:Connection{attrs}/>"
-        )
-    lines.append("</ssd:Connections></ssd:System>")
-    lines += _units(blocks)
+    lines += (
+        _nested_system(structure, (), parts) if structure is not None else _flat_system(system, name, parts)
+    )
+    lines += _units(blocks, parts.used_units(structure), getattr(spec, "unit_definitions", None) or {})
     lines += _experiment(start_time, duration, step, system.options)
     lines.append("</ssd:SystemStructureDescription>")
     return "\n".join(lines) + "\n"
@@ -330,6 +480,7 @@ def write_ssp(
     duration: float | None = None,
     step: float | None = None,
     start_time: float = 0.0,
+    nested: bool | None = None,
 ) -> Path:
     """Write *system* as an ``.ssp`` archive (``SystemStructure.ssd`` + ``resources/*.fmu``).
 
@@ -343,6 +494,12 @@ def write_ssp(
         The default experiment's length and communication step [s].
     start_time : float
         Its start time [s].
+    nested : bool or None
+        None (default): a system read from an SSD with nested systems is written nested
+        again, as it was read (its systems, their connectors and bound values, the
+        connections across them); any other flat. False: flat (instances ``robot__plant``),
+        as libcosim reads SSP (it takes every element of the top system for an FMU). True:
+        nested, refused for a system without nested systems.
 
     Returns
     -------
@@ -352,8 +509,10 @@ def write_ssp(
     Raises
     ------
     FMUInputError
-        A block that is not an FMU, a value SSP cannot hold, or an interface an importer
-        would not choose.
+        A block that is not an FMU, a value SSP cannot hold, an interface an importer
+        would not choose; nested: a system changed since it was read (an FMU or connection
+        added or removed), or a bound system connector whose variables were given values one
+        binding cannot give.
     """
     blocks = _fmu_blocks(system)
     resources = _resources(blocks)
@@ -361,7 +520,13 @@ def write_ssp(
         path, "SSP archive", inputs={f"FMU {inst}": src for inst, (_, src) in resources.items()}
     )
     text = ssd_text(
-        system, {k: m for k, (m, _) in resources.items()}, duration, step, start_time, target.stem or "system"
+        system,
+        {k: m for k, (m, _) in resources.items()},
+        duration,
+        step,
+        start_time,
+        target.stem or "system",
+        nested,
     )
     with atomic_path(target) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("SystemStructure.ssd", text)

@@ -280,6 +280,10 @@ class System:
         self.start = dict(start or {})
         self.options = options or SystemOptions()
         self.cleanup: list[Any] = []
+        #: the parsed file it was built from (:class:`~dmeda_ctrl.fmu.systemspec.SystemSpec`,
+        #: set by :func:`~dmeda_ctrl.fmu.systemfile.build_system`; None when built in Python):
+        #: the SSD's nested systems and connector units, which :meth:`to_ssp` writes back
+        self.spec: Any = None
         self._checked = False
 
     # ---- context manager --------------------------------------------------------------
@@ -295,6 +299,7 @@ class System:
         duration: float | None = None,
         step: float | None = None,
         start_time: float = 0.0,
+        nested: bool | None = None,
     ) -> Any:
         """Write the system (FMU blocks only) as an ``.ssp`` archive; see :func:`~dmeda_ctrl.fmu.ssp_export.write_ssp`.
 
@@ -306,6 +311,10 @@ class System:
             Default experiment: simulated time and communication step [s].
         start_time : float
             Start time [s].
+        nested : bool or None
+            None (default): the nested systems of the SSD the system was read from, as written,
+            else one flat ``ssd:System``; False: flat (libcosim reads no nested systems);
+            True: nested, refused for a system without them.
 
         Returns
         -------
@@ -314,7 +323,7 @@ class System:
         """
         from .ssp_export import write_ssp
 
-        return write_ssp(self, path, duration, step, start_time)
+        return write_ssp(self, path, duration, step, start_time, nested=nested)
 
     def close(self) -> None:
         """Free every FMU instance and extraction folder (idempotent)."""

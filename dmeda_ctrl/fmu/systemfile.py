@@ -270,6 +270,7 @@ def build_system(spec: SystemSpec, config: Any = None, **overrides: Any) -> Syst
             c()
         raise
     system.cleanup.extend(spec.cleanup)
+    system.spec = spec
     return system
 
 
