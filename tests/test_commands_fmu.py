@@ -735,6 +735,33 @@ def test_cosim_system_export_ssp_reimports_to_the_same_csv(cli, tmp_path):
     assert not (tmp_path / "x.ssp").exists()
 
 
+def test_cosim_system_export_ssp_keeps_nested_systems_or_writes_them_flat(cli, tmp_path):
+    """--export-ssp of a nested SSD writes its systems again; --export-ssp-flat one flat system
+    (as libcosim reads SSP); both re-import to the same CSV; the flag alone is refused."""
+    import zipfile
+
+    from test_fmu_ssp import nested_robot_ssd
+
+    (tmp_path / "plant.fmu").write_bytes(cache.plant_fmu(2).read_bytes())
+    (tmp_path / "ctrl.fmu").write_bytes(cache.controller_fmu("circle", 2, "cs").read_bytes())
+    ssd = nested_robot_ssd(tmp_path)
+    args = ("--duration", "0.02", "--step", "0.001")
+    csvs = {}
+    for name, extra in (("nested", ()), ("flat", ("--export-ssp-flat",))):
+        out = tmp_path / f"{name}.ssp"
+        proc = cli("fmu", "cosim", "--system", str(ssd), *args, "--export-ssp", str(out), *extra)
+        assert proc.returncode == 0, proc.stderr
+        with zipfile.ZipFile(out) as zf:
+            text = zf.read("SystemStructure.ssd").decode()
+        assert text.count("<ssd:System ") == (3 if name == "nested" else 1)
+        csvs[name] = tmp_path / f"{name}.csv"
+        proc = cli("fmu", "cosim", "--system", str(out), *args, "--csv", str(csvs[name]))
+        assert proc.returncode == 0, proc.stderr
+    assert csvs["nested"].read_text() == csvs["flat"].read_text()
+    proc = cli("fmu", "cosim", "--system", str(ssd), *args, "--export-ssp-flat")
+    assert proc.returncode == 2 and "--export-ssp-flat applies with --export-ssp" in proc.stderr
+
+
 def test_cosim_system_refuses_period(cli, tmp_path):
     proc = cli("fmu", "cosim", "--system", str(tmp_path / "none.toml"), "--period", "0.01")
     assert proc.returncode == 2 and "--period applies to the plant mode" in proc.stderr

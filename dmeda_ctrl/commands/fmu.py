@@ -17,7 +17,7 @@
                              [--period T [--method zoh|tustin|euler] [--form ...] [--delay-samples N]]
     dmeda fmu cosim --system FILE.toml|.ssd|.ssp [--duration T] [--step H] [--order ...] [--record PATTERN ...]
                     [--csv FILE.csv|.npz|.mat] [--plot FILE.png|.svg] [--out DIR [--force]]
-                    [--export-ssp OUT.ssp] [--json]
+                    [--export-ssp OUT.ssp [--export-ssp-flat]] [--json]
 """
 
 from __future__ import annotations
@@ -433,7 +433,7 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
     check_period_args(args)
     if args.record:
         raise FMUInputError("--record applies to --system (the plant mode records the robot's states)")
-    if args.export_ssp:
+    if args.export_ssp or args.export_ssp_flat:
         raise FMUInputError("--export-ssp applies to --system (a system of FMUs)")
     for flag in ("plot", "out", "force"):
         if getattr(args, flag):

@@ -66,7 +66,14 @@ def output_arguments(p: argparse.ArgumentParser) -> None:
         "--export-ssp",
         metavar="OUT.ssp",
         default=None,
-        help="--system: also write the system as an SSP archive (the FMUs, values, step and duration of the run)",
+        help="--system: also write the system as an SSP archive (the FMUs, values, step and duration of the run; "
+        "a system read from an SSD with nested systems keeps them)",
+    )
+    p.add_argument(
+        "--export-ssp-flat",
+        action="store_true",
+        help="with --export-ssp: one flat ssd:System (the components of nested systems as robot__plant), "
+        "as libcosim reads SSP",
     )
 
 
@@ -189,6 +196,8 @@ def run_system(args: argparse.Namespace, config: Any) -> int:
         overrides["record"] = tuple(args.record)
     check_result_file(args)
     _check_report_options(args)
+    if args.export_ssp_flat and not args.export_ssp:
+        raise FMUInputError("--export-ssp-flat applies with --export-ssp OUT.ssp")
     overrides.update({"algebraic_loops": args.algebraic_loops, "threads": args.threads})
     overrides.update({"loop_tolerance": args.loop_tolerance, "loop_iterations": args.loop_iterations})
     system, defaults = load_system(args.system, config, **overrides)
@@ -201,7 +210,9 @@ def run_system(args: argparse.Namespace, config: Any) -> int:
         res = system.run(duration, step, start_time=start_time, csv=streamed)  # .csv: while stepping
         discarded = res.stopped is not None and res.stopped["kind"] == "discard"
         if args.export_ssp and not discarded:
-            system.to_ssp(args.export_ssp, duration, step, start_time)
+            system.to_ssp(
+                args.export_ssp, duration, step, start_time, nested=False if args.export_ssp_flat else None
+            )
     payload = {
         "system": args.system,
         **res.to_dict(),

@@ -59,9 +59,10 @@ from dmeda_ctrl.io import fmu_temp_prefix
 
 from .reader import _DECODE_ERRORS, check_archive_sizes, check_members
 from .ssp_export import MASTER_ANNOTATION
+from .ssp_nested import SspConnector, SspSystem
 from .ssp_units import read_unit_definitions
 from .ssp_values import binding_values, child, children, factor_offset, local, parse_xml, resolve_source
-from .systemspec import SspConnector, SspSystem, SystemSpec
+from .systemspec import SystemSpec
 
 __all__ = ["read_ssp", "read_ssd", "SEPARATOR"]
 

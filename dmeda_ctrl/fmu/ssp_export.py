@@ -47,9 +47,8 @@ from dmeda_ctrl.io import atomic_path, check_output_file
 
 from .blocks import Block, FMUBlock
 from .reader import _select_interface
-from .ssp_nested import check_structure, connector_values, covered, extra_connectors
+from .ssp_nested import SspConnector, SspSystem, check_structure, connector_values, covered, extra_connectors
 from .ssp_values import NAMESPACES
-from .systemspec import SspConnector, SspSystem
 from .units import parse_unit
 
 __all__ = ["write_ssp", "ssd_text", "MASTER_ANNOTATION", "OSP_NAMESPACE", "DMEDA_NAMESPACE"]

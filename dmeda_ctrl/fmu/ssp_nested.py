@@ -2,7 +2,7 @@
 
 An SSD with nested ``ssd:System``\\ s is flattened when it is read (:mod:`.ssp`); the
 systems as written are kept in :attr:`SystemSpec.structure
-<dmeda_ctrl.fmu.systemspec.SystemSpec>` (:class:`~dmeda_ctrl.fmu.systemspec.SspSystem`: the
+<dmeda_ctrl.fmu.systemspec.SystemSpec>` (:class:`SspSystem`: the
 systems, their connectors, elements, connections and the values bound to their connectors).
 :func:`~dmeda_ctrl.fmu.ssp_export.write_ssp` writes them back when the system still is what
 was read: :func:`check_structure` compares its FMUs and connections with the import's
@@ -21,13 +21,80 @@ bound for the re-import).
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 from dmeda_ctrl.errors import FMUInputError
 
-from .systemspec import SspSystem, SystemSpec
+__all__ = [
+    "SspConnector",
+    "SspSystem",
+    "check_structure",
+    "connector_values",
+    "components",
+    "covered",
+    "extra_connectors",
+]
 
-__all__ = ["check_structure", "connector_values", "components", "covered", "extra_connectors"]
+
+@dataclass
+class SspConnector:
+    """A connector of an SSP system as the SSD declares it.
+
+    Attributes
+    ----------
+    name : str
+    kind : str or None
+        ``input``, ``output``, ``parameter``, ``calculatedParameter``, ``inout`` (as written).
+    type : str or None
+        The ``ssc:`` type element (``Real``, ``Integer``, ``Boolean``, ``String``, ...); None: none.
+    attributes : dict
+        The type element's attributes (``unit`` of an ``ssc:Real``, ``name`` of an ``ssc:Enumeration``).
+    """
+
+    name: str
+    kind: str | None = None
+    type: str | None = None
+    attributes: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def unit(self) -> str | None:
+        """The unit of an ``ssc:Real`` connector (None: none declared)."""
+        return self.attributes.get("unit") if self.type == "Real" else None
+
+
+@dataclass
+class SspSystem:
+    """An ``ssd:System`` as written, kept through the flattening for a nested export.
+
+    Attributes
+    ----------
+    name : str
+    connectors : list of SspConnector
+    elements : list of (str, str or SspSystem)
+        Element name -> the flat instance name of a component, or a nested system.
+    connections : list of tuple
+        ``(startElement, startConnector, endElement, endConnector, linear)``: element names as
+        in the SSD (``""``: the system's own connector), *linear* the ``(factor, offset)`` of
+        the connection's ``ssc:LinearTransformation`` or None.
+    bound : dict
+        Connector -> ``(value, delivered, transformed)``: the value bound to the connector (by
+        this system or an enclosing one, the outermost binding), the ``instance.variable``
+        values it set, and whether a linear transformation lay on the way.
+    """
+
+    name: str
+    connectors: list[SspConnector] = field(default_factory=list)
+    elements: list[tuple[str, str | SspSystem]] = field(default_factory=list)
+    connections: list[tuple[str, str, str, str, tuple[float, float] | None]] = field(default_factory=list)
+    bound: dict[str, tuple[Any, dict[str, Any], bool]] = field(default_factory=dict)
+
+    @property
+    def hierarchical(self) -> bool:
+        """Whether the system has a nested system or connectors of its own (a flat list of
+        components does not need the nested export)."""
+        return bool(self.connectors) or any(isinstance(e, SspSystem) for _, e in self.elements)
+
 
 #: Systems by their path of element names from the top (``()``: the top system).
 _Path = tuple[str, ...]
@@ -60,14 +127,15 @@ def _label(node: SspSystem, path: _Path) -> str:
 
 
 def check_structure(
-    spec: SystemSpec, instances: Mapping[str, Any], connections: Mapping[tuple[str, str], Any]
+    spec: Any, instances: Mapping[str, Any], connections: Mapping[tuple[str, str], Any]
 ) -> None:
     """Refuse a nested export of a system changed since it was read.
 
     Parameters
     ----------
     spec : SystemSpec
-        The import, with its ``structure``, flat ``connections`` and ``transformations``.
+        The import (:class:`~dmeda_ctrl.fmu.systemspec.SystemSpec`), with its ``structure``,
+        flat ``connections`` and ``transformations``.
     instances : mapping
         The system's FMU instances (conversion blocks left out).
     connections : mapping
@@ -167,6 +235,7 @@ def covered(structure: SspSystem, bound: Mapping[_Path, Mapping[str, Any]]) -> s
     Returns
     -------
     set of str
+        The ``instance.variable`` names the connectors bound in *bound* set on re-import.
     """
     out: set[str] = set()
 

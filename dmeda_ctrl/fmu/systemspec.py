@@ -12,66 +12,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .ssp_nested import SspConnector, SspSystem
+
 __all__ = ["SystemSpec", "SspSystem", "SspConnector"]
-
-
-@dataclass
-class SspConnector:
-    """A connector of an SSP system as the SSD declares it.
-
-    Attributes
-    ----------
-    name : str
-    kind : str or None
-        ``input``, ``output``, ``parameter``, ``calculatedParameter``, ``inout`` (as written).
-    type : str or None
-        The ``ssc:`` type element (``Real``, ``Integer``, ``Boolean``, ``String``, ...); None: none.
-    attributes : dict
-        The type element's attributes (``unit`` of an ``ssc:Real``, ``name`` of an ``ssc:Enumeration``).
-    """
-
-    name: str
-    kind: str | None = None
-    type: str | None = None
-    attributes: dict[str, str] = field(default_factory=dict)
-
-    @property
-    def unit(self) -> str | None:
-        """The unit of an ``ssc:Real`` connector (None: none declared)."""
-        return self.attributes.get("unit") if self.type == "Real" else None
-
-
-@dataclass
-class SspSystem:
-    """An ``ssd:System`` as written, kept through the flattening for a nested export.
-
-    Attributes
-    ----------
-    name : str
-    connectors : list of SspConnector
-    elements : list of (str, str or SspSystem)
-        Element name -> the flat instance name of a component, or a nested system.
-    connections : list of tuple
-        ``(startElement, startConnector, endElement, endConnector, linear)``: element names as
-        in the SSD (``""``: the system's own connector), *linear* the ``(factor, offset)`` of
-        the connection's ``ssc:LinearTransformation`` or None.
-    bound : dict
-        Connector -> ``(value, delivered, transformed)``: the value bound to the connector (by
-        this system or an enclosing one, the outermost binding), the ``instance.variable``
-        values it set, and whether a linear transformation lay on the way.
-    """
-
-    name: str
-    connectors: list[SspConnector] = field(default_factory=list)
-    elements: list[tuple[str, str | SspSystem]] = field(default_factory=list)
-    connections: list[tuple[str, str, str, str, tuple[float, float] | None]] = field(default_factory=list)
-    bound: dict[str, tuple[Any, dict[str, Any], bool]] = field(default_factory=dict)
-
-    @property
-    def hierarchical(self) -> bool:
-        """Whether the system has a nested system or connectors of its own (a flat list of
-        components does not need the nested export)."""
-        return bool(self.connectors) or any(isinstance(e, SspSystem) for _, e in self.elements)
 
 
 @dataclass
