@@ -14,7 +14,10 @@ Nested systems are flattened as the standard describes them:
 a component ``plant`` of the sub-system ``robot`` is the instance ``robot__plant`` (the
 names joined by :data:`SEPARATOR`: an instance name of :class:`~dmeda_ctrl.fmu.system.System`
 is an identifier, and ``.`` separates it from the variable); its SSP name ``robot.plant``
-is kept in :attr:`SystemSpec.qualified`. A connection through the connectors of systems
+is kept in :attr:`SystemSpec.qualified`, and the systems as written (their connectors,
+elements, connections, the values bound to their connectors) in :attr:`SystemSpec.structure`
+(:class:`~dmeda_ctrl.fmu.ssp_nested.SspSystem`), which the export writes back nested.
+A connection through the connectors of systems
 (``ctrl.u -> robot.tau`` outside, ``robot.tau -> plant.tau_r`` inside, where an empty
 ``startElement``/``endElement`` is the system's own connector) becomes the connection
 between the component connectors at its ends. A connector of a system that no component
@@ -166,8 +169,9 @@ def _walk(tree: _Tree, system: ET.Element, path: tuple[str, ...]) -> SspSystem:
             elements[name] = None
             node.elements.append((name, _walk(tree, el, path + (name,))))
         else:
-            elements[name] = _component(tree, el, path, name)
-            node.elements.append((name, elements[name]))
+            inst = _component(tree, el, path, name)
+            elements[name] = inst
+            node.elements.append((name, inst))
     values = binding_values(
         child(system, "ParameterBindings"), tree.base, f"system {_label(path)}", tree.where
     )

@@ -4,9 +4,16 @@
 out.ssp``) writes ``SystemStructure.ssd`` and the FMUs under ``resources/``:
 
 - one ``ssd:Component`` per FMU block, with an ``ssd:Connector`` (kind, ``ssc:Real unit=``
-  from the FMU, ``ssc:Integer``/``ssc:Boolean``/``ssc:String``) for each input and output,
-  and the units used defined in ``ssd:Units`` (SI base units from the FMUs' definitions);
+  from the FMU or else the SSD the system was read from, ``ssc:Integer``/``ssc:Boolean``/
+  ``ssc:String``) for each input and output, and the units used defined in ``ssd:Units``
+  (SI base units from the SSD's definitions, else the FMUs');
 - the connections (``ssd:Connection`` between component connectors);
+- for a system read from an SSD with nested systems (``nested=None``, the default, or
+  ``True``): those systems as read instead of one flat system - their connectors, the
+  values bound to system connectors, the components under their own names, the connections
+  across the hierarchy with their linear transformations (:mod:`.ssp_nested` checks that
+  the system was not changed since); ``nested=False`` writes it flat (instances
+  ``robot__plant``), as libcosim, which reads no nested systems, needs;
 - the parameter and start values as the component's inline ``ssd:ParameterBindings``
   (in SSP a bound value is the variable's start value, whatever its causality);
 - ``ssd:DefaultExperiment`` with the start and stop time of the run and its step as the
@@ -21,8 +28,9 @@ literally. The archive is written to a temporary file beside the target and rena
 (:func:`dmeda_ctrl.io.check_output_file`: not a folder, not one of the FMUs).
 
 The conversion blocks an SSP import put in a connection (:mod:`.ssp_units`) are written as
-that connection: a unit conversion plainly (the FMUs' units give it again on re-import), a
-linear transformation with its ``ssc:LinearTransformation``.
+that connection: a unit conversion plainly (the connectors' units give it again on
+re-import; flat, where only a system connector had the unit, as the connection's
+``ssc:LinearTransformation``), a linear transformation with its ``ssc:LinearTransformation``.
 Refused (one-line :class:`~dmeda_ctrl.errors.FMUInputError`): native and signal blocks (no
 FMU to put in the archive: export them as FMUs first), array values (SSP 1.0 has none), and
 an FMU run through the interface a re-import would not choose (SSP does not name it).

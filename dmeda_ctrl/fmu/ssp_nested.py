@@ -1,8 +1,8 @@
 """The nested systems of an SSP import, checked against the system for a nested export.
 
 An SSD with nested ``ssd:System``\\ s is flattened when it is read (:mod:`.ssp`); the
-systems as written are kept in :attr:`SystemSpec.structure
-<dmeda_ctrl.fmu.systemspec.SystemSpec>` (:class:`SspSystem`: the
+systems as written are kept in the ``structure`` of the
+:class:`~dmeda_ctrl.fmu.systemspec.SystemSpec` (:class:`SspSystem`: the
 systems, their connectors, elements, connections and the values bound to their connectors).
 :func:`~dmeda_ctrl.fmu.ssp_export.write_ssp` writes them back when the system still is what
 was read: :func:`check_structure` compares its FMUs and connections with the import's

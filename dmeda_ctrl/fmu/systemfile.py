@@ -32,7 +32,8 @@ An SSP System Structure Description (``.ssd``, or an ``.ssp`` archive) is read b
 on parameters and start values on inputs, outputs and states (as the TOML ``[start]``
 table), its ``ssd:DefaultExperiment`` the defaults of ``start_time`` and ``duration``;
 nested systems are flattened (instance ``robot__plant`` for the component ``plant`` of the
-sub-system ``robot``). The units of every connection are checked when the FMUs are open
+sub-system ``robot``; the systems as written stay in :attr:`SystemSpec.structure`, and the
+built system keeps its spec in ``System.spec`` for a nested export). The units of every connection are checked when the FMUs are open
 (:func:`~dmeda_ctrl.fmu.ssp_units.check_units`: the SSD's connector units against the FMUs',
 the two ends of a connection alike or, in an SSP system, convertible: a conversion block
 ``unit_<k>`` then sits in the connection).
