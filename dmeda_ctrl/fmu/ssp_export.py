@@ -329,15 +329,11 @@ def _connection_xml(a: str | None, ca: str, b: str | None, cb: str, linear: str)
 def _component(
     name: str, block: FMUBlock, source: str, values: Mapping[str, Any], parts: _Parts
 ) -> list[str]:
+    """An ``ssd:Component`` *name*: its connectors (SSP 1.0 typed, with units) and values."""
     head = f'<ssd:Component{_attrs(name=name)} type="application/x-fmu-sharedlibrary"{_attrs(source=source)}>'
     connectors = _connectors(block, parts.declared, parts.extra.get(block.name, ()))
-    return [
-        head,
-        "<ssd:Connectors>",
-        *connectors,
-        "</ssd:Connectors>",
-        *_bindings(block.name, values, name),
-    ] + ["</ssd:Component>"]
+    bindings = _bindings(block.name, values, name)
+    return [head, "<ssd:Connectors>", *connectors, "</ssd:Connectors>", *bindings, "</ssd:Component>"]
 
 
 def _system_connector(c: SspConnector) -> str:
