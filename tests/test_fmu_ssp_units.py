@@ -152,29 +152,31 @@ def _feedthrough_ssd(folder: Path, source: str, target: str, units: tuple[str, s
     return path
 
 
-def test_a_float32_connection_converts_its_units_and_rounds_to_float32(tmp_path):
-    """FMI 3 Feedthrough, Float32 m -> Float32 mm: the single-precision value read exactly, times
-    1000 in double, rounded to Float32 when set on b (as FMI sets a Float32): b's Float32 output is
-    np.float32(1000 * float64(a)) bitwise, and that rounding is visible (not the double)."""
+@pytest.mark.parametrize(
+    ("units", "conversion"), [(("m", "mm"), (1000.0, 0.0)), (("degC", "K"), (1.0, 273.15))]
+)
+def test_a_float32_connection_converts_its_units_and_rounds_to_float32(tmp_path, units, conversion):
+    """FMI 3 Feedthrough, Float32 m -> Float32 mm (and degC -> K, an offset): the single-precision
+    value read exactly, converted in double, rounded to Float32 when set on b (as FMI sets a
+    Float32): b's Float32 output is np.float32(factor * float64(a) + offset) bitwise, and that
+    rounding is visible (not the double, which the block's own output unit_1.y records)."""
     from dmeda_ctrl.fmu.systemfile import load_system
 
-    path = _feedthrough_ssd(tmp_path, "Float32_continuous_output", "Float32_continuous_input")
+    path = _feedthrough_ssd(tmp_path, "Float32_continuous_output", "Float32_continuous_input", units)
     system, _ = load_system(path)
     with system:
         block = system.blocks["unit_1"]
         assert block.variables["u"].type == block.variables["y"].type == "Float32"
-        factor = block.unit_conversion[2]
-        assert factor == pytest.approx(1000.0, rel=1e-15)
+        factor, offset = block.unit_conversion[2:4]
+        assert (factor, offset) == (pytest.approx(conversion[0], rel=1e-15), conversion[1])
         res = system.run(0.03, 0.01)
     a = res.outputs["a.Float32_continuous_output"]
     b = res.outputs["b.Float32_continuous_output"]
     assert a.dtype == b.dtype == np.float32 and np.all(a == np.float32(1.2345678))
-    expected = np.float32(factor * a.astype(np.float64))
-    assert np.array_equal(b, expected)
-    assert np.array_equal(
-        res.outputs["unit_1.y"], factor * a.astype(np.float64)
-    )  # the double, before rounding
-    assert float(b[0]) != float(res.outputs["unit_1.y"][0])  # the rounding to Float32 happened
+    converted = factor * a.astype(np.float64) + offset
+    assert np.array_equal(b, np.float32(converted))
+    assert np.array_equal(res.outputs["unit_1.y"], converted)  # the double, before the rounding
+    assert float(b[0]) != float(converted[0])  # the rounding to Float32 happened
 
 
 @pytest.mark.parametrize(
