@@ -258,3 +258,25 @@ def test_nested_true_needs_nested_systems_and_the_structure_helpers(tmp_path):
     del changed["robot__body__plant.mass"]  # a value the connector set, gone: no binding gives that
     with pytest.raises(FMUInputError, match=r"connector 'm' of system 'top.robot' is bound .* \(None\)"):
         connector_values(spec.structure, changed)
+
+
+def test_a_linear_transformation_on_a_connection_survives_both_exports(tmp_path):
+    """robot.x -> ctrl.x with an ssc:LinearTransformation (offset 0.5 m): written on that
+    connection nested (where it was) and on the component connection flat; bitwise both."""
+    ssd = _robot(tmp_path)
+    plain = '<ssd:Connection startElement="robot" startConnector="x" endElement="ctrl" endConnector="x"/>'
+    text = ssd.read_text()
+    assert plain in text
+    ssd.write_text(
+        text.replace(plain, plain[:-2] + '><ssc:LinearTransformation offset="0.5"/></ssd:Connection>')
+    )
+    for nested, flat_name in ((None, False), (False, True)):
+        out = tmp_path / f"{'flat' if flat_name else 'nested'}.ssp"
+        ref, text = _export(ssd, out, nested=nested)
+        validate_ssd(text)
+        start = 'startElement="robot__body__plant"' if flat_name else 'startElement="robot"'
+        assert text.count("<ssc:LinearTransformation") == 1
+        assert f'<ssd:Connection {start} startConnector="x" endElement="ctrl" endConnector="x">' in text
+        assert np.array_equal(ref.outputs["unit_1.y"], ref.outputs["robot__body__plant.x"] + 0.5)
+        _, got = _rerun(out)
+        _assert_same(got, ref)

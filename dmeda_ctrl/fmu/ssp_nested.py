@@ -8,7 +8,9 @@ systems, their connectors, elements, connections and the values bound to their c
 was read: :func:`check_structure` compares its FMUs and connections with the import's
 (refused, naming the first difference, when they were changed since), and
 :func:`connector_values` decides the values bound to system connectors. Every other value is
-written on its component.
+written on its component (a value bound on an enclosing system as ``element.variable`` too).
+Values are written inline: ``.ssv`` parameter sets and ``.ssm`` mappings of the import are
+written as the values they gave.
 
 A binding on a system connector (a parameter connector of a sub-system feeding a component's
 parameter) is written on that connector again: with the value it was bound to when the
