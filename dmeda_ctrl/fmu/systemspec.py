@@ -12,7 +12,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["SystemSpec"]
+from .ssp_nested import SspConnector, SspSystem
+
+__all__ = ["SystemSpec", "SspSystem", "SspConnector"]
 
 
 @dataclass
@@ -45,6 +47,8 @@ class SystemSpec:
         SSP: connection -> ``[(what, unit), ...]`` of the system connectors it passes.
     transformations : dict
         SSP: connection -> ``(factor, offset)`` of its ``ssc:LinearTransformation`` (composed).
+    structure : SspSystem or None
+        SSP: the top ``ssd:System`` with its nested systems as written (the nested export).
     cleanup : list of callables
         Run when the system is closed (temporary extraction of an ``.ssp``).
     """
@@ -62,4 +66,5 @@ class SystemSpec:
     unit_definitions: dict[str, Any] = field(default_factory=dict)
     connection_units: dict[tuple[str, str], list[tuple[str, str]]] = field(default_factory=dict)
     transformations: dict[tuple[str, str], tuple[float, float]] = field(default_factory=dict)
+    structure: SspSystem | None = None
     cleanup: list[Callable[[], None]] = field(default_factory=list)
