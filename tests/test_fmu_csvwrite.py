@@ -1,8 +1,9 @@
-"""dmeda_ctrl.fmu.csvwrite.CSVStream: the CSV written while its columns fill, byte for byte csv_bytes'."""
+"""dmeda_ctrl.fmu.csvwrite: the exact CSV formatter (its arithmetic proved for every exponent) and CSVStream."""
 
 from __future__ import annotations
 
 import time
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -168,3 +169,114 @@ def test_a_stream_that_cannot_start_its_writer_closes_its_file_and_leaves_nothin
         gc.collect()
     assert list(tmp_path.iterdir()) == []
     assert not [w for w in seen if issubclass(w.category, ResourceWarning)]
+
+
+# --- the compiled formatter's arithmetic (c/csvfmt.c), proved for every exponent of a double ---
+
+_Q_RANGE = range(-1074, 972)  # v = c 2**q, c < 2**53
+
+
+def _floor_log10(x: Fraction) -> int:
+    k = len(str(x.numerator)) - len(str(x.denominator))
+    while Fraction(10) ** k > x:
+        k -= 1
+    while Fraction(10) ** (k + 1) <= x:
+        k += 1
+    return k
+
+
+def _floor_log2(x: Fraction) -> int:
+    b = x.numerator.bit_length() - x.denominator.bit_length()
+    while Fraction(2) ** b > x:
+        b -= 1
+    while Fraction(2) ** (b + 1) <= x:
+        b += 1
+    return b
+
+
+def _k(q: int, wide: bool) -> int:
+    """csvfmt.c's decimal exponent: floor(log10 2**q), or floor(log10 (3/4) 2**q) at a power of two."""
+    return (q * 78913) >> 18 if wide else (q * 157827 - 65536) >> 19
+
+
+def test_the_power_table_is_ten_to_minus_k_rounded_up_to_128_bits():
+    table = csvwrite.power_table()
+    lo, hi = csvwrite.K_RANGE
+    assert len(table) == hi - lo + 1 == 617
+    for k, g in zip(range(lo, hi + 1), table):
+        exact = Fraction(10) ** -k * Fraction(2) ** (127 - _floor_log2(Fraction(10) ** -k))
+        assert 2**127 <= g < 2**128 and 0 <= g - exact < 1, k
+
+
+def test_the_integer_logarithms_hold_for_every_exponent():
+    """k, b = floor(log2 10**-k) and the shift h as csvfmt.c computes them, against exact ones."""
+    lo, hi = csvwrite.K_RANGE
+    for q in _Q_RANGE:
+        for wide in (True, False):
+            k = _k(q, wide)
+            assert k == _floor_log10(Fraction(2) ** q * (1 if wide else Fraction(3, 4))), (q, wide)
+            assert lo <= k <= hi
+            b = (-k * 1741647) >> 19
+            assert b == _floor_log2(Fraction(10) ** -k), (q, k)
+            assert 1 <= q + b + 1 <= 4  # h: the scaled ends (< 2**55) shifted by h stay below 2**59
+
+
+def _nearest_integer_distance(alpha: Fraction, x_max: int) -> Fraction:
+    """min over 1 <= x <= x_max of |x alpha - round(x alpha)| where it is not 0.
+
+    The closest approach is at the last convergent denominator of alpha not above x_max (best
+    approximations of the second kind); a denominator of alpha within reach leaves multiples of it.
+    """
+    num, den = alpha.numerator, alpha.denominator
+    if den <= x_max:
+        return Fraction(1, den)
+    p0, q0, p1, q1 = 0, 1, 1, 0
+    n, d, last = num, den, 1
+    while d:
+        a = n // d
+        n, d = d, n - a * d
+        p0, q0, p1, q1 = p1, q1, a * p1 + p0, a * q1 + q0
+        if q1 > x_max:
+            break
+        last = q1
+    r = last * num % den
+    return Fraction(min(r, den - r), den)
+
+
+def test_the_scaled_interval_ends_are_never_within_2_to_the_minus_67_of_an_integer():
+    """Why csvfmt.c's comparisons are exact for every double.
+
+    It scales x in {4c - 2, 4c - 1, 4c, 4c + 2} (x < 2**56) by 2**q 10**-k with a g rounded up by
+    under one unit, which adds less than 2**-69 (x << h < 2**59, over 2**128); it takes a fraction
+    of at least 2**-68 for "not an integer".  That is exact when a non-integer x 2**q 10**-k is
+    more than 2**-68 from every integer, for every x below 2**56 and every exponent: checked here
+    from the continued fractions of 2**q 10**-k (the closest approach is above 2**-67).
+    """
+    worst = min(
+        _nearest_integer_distance(Fraction(2) ** q * Fraction(10) ** -_k(q, wide), 2**56)
+        for q in _Q_RANGE
+        for wide in (True, False)
+    )
+    assert worst > Fraction(1, 2**67), float(worst)
+    assert worst < Fraction(1, 2**66)  # the bound is tight: no slack to lose to a table change
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_the_text_is_reprs_at_the_hard_places(monkeypatch, compiled):
+    """Powers of two and ten and their neighbours (the interval's lower end moves there), the
+    smallest subnormals, the shortest decimals of every exponent, a time grid: repr's text."""
+    if not compiled:
+        monkeypatch.setattr(csvwrite, "_library", lambda: "switched off in the test")
+    elif csvwrite.formatter_status() != "compiled":
+        pytest.fail(f"the compiled CSV formatter is unavailable: {csvwrite.formatter_status()}")
+    p2 = np.ldexp(1.0, np.arange(-1074, 1024))
+    p10 = np.array([float(f"1e{e}") for e in range(-323, 309)]).view(np.uint64)
+    near10 = (p10[:, None] + np.arange(-3, 4, dtype=np.int64).astype(np.uint64)[None, :]).ravel()
+    short = [float(f"{m}e{e}") for e in range(-320, 300, 7) for m in (1, 5, 9, 25, 4999, 123456789)]
+    v = np.concatenate(
+        [p2, np.nextafter(p2, 0), np.nextafter(p2, np.inf), near10.view(np.float64)]
+        + [np.arange(1, 2000, dtype=np.uint64).view(np.float64), np.array(short), np.arange(3000) * 1e-3]
+    )
+    v = v[np.isfinite(v)]
+    text = csvwrite.csv_bytes({"v": v}).decode().split("\n")[1:-1]
+    assert text == [repr(x) for x in v.tolist()]

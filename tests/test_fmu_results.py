@@ -167,18 +167,6 @@ def test_every_float_reads_back_bit_for_bit(tmp_path, monkeypatch, compiled):
     assert np.loadtxt(tmp_path / "r.csv", delimiter=",", skiprows=1)[:, 1].tobytes() == v.tobytes()
 
 
-def test_the_cached_powers_of_ten_are_exact_to_their_last_bit():
-    from fractions import Fraction
-
-    from dmeda_ctrl.fmu.csvwrite import cached_powers
-
-    powers = cached_powers()
-    assert len(powers) == 87 and powers[0] == (0xFA8FD5A0081C0288, -1220)
-    for i, (f, e) in enumerate(powers):
-        exact = Fraction(10) ** (-348 + 8 * i) / Fraction(2) ** e
-        assert 2**63 <= f < 2**64 and abs(f - exact) <= Fraction(1, 2)
-
-
 @pytest.mark.parametrize("suffix", [".csv", ".npz", ".mat"])
 def test_a_non_finite_value_writes_no_file(tmp_path, suffix):
     from dmeda_ctrl.fmu.results import write_columns
