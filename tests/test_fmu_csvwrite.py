@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import time
 from fractions import Fraction
 
 import numpy as np
 import pytest
 
-from dmeda_ctrl.errors import DivergenceError
 from dmeda_ctrl.fmu import csvwrite
 
 
@@ -36,139 +34,6 @@ def _table(n: int, seed: int) -> dict[str, np.ndarray]:
         "count": np.arange(n, dtype=np.int32) - 5,
         "y[1]": rng.standard_normal(n),
     }
-
-
-def _filled_in_chunks(path, full, chunk, rows, chunk_bytes=None):
-    """Fill empty columns row block by row block, saying each block ready; end after *rows*."""
-    live = {k: np.zeros_like(v) for k, v in full.items()}
-    live["neg"] = np.zeros((len(full["neg"]), 2))[:, 1]  # keep the strided layout
-    stream = csvwrite.CSVStream(path, live, chunk_bytes=chunk_bytes)
-    for r0 in range(0, rows, chunk):
-        r1 = min(rows, r0 + chunk)
-        for k, v in full.items():
-            live[k][r0:r1] = v[r0:r1]
-        if r1 < rows:
-            stream.rows_ready(r1)
-    stream.close(rows)
-    return stream
-
-
-@pytest.mark.parametrize(("rows", "chunk"), [(700, 256), (700, 7), (1, 256), (300, 300)])
-def test_the_streamed_file_is_csv_bytes_of_the_rows_written(tmp_path, formatter, rows, chunk):
-    """Several chunks, small blocks, a one-row table, a table shorter than its columns: same bytes."""
-    full = _table(800, seed=rows + chunk)
-    path = tmp_path / "r.csv"
-    stream = _filled_in_chunks(path, full, chunk, rows, chunk_bytes=2000)  # blocks of 12 rows
-    expected = csvwrite.csv_bytes({k: v[:rows] for k, v in full.items()})
-    assert path.read_bytes() == expected and list(tmp_path.iterdir()) == [path]
-    assert stream.stats["rows"] == rows and stream.stats["bytes"] == len(expected)
-    assert stream.stats["writer_cpu_seconds"] >= 0.0 and stream.stats["close_wait_seconds"] >= 0.0
-    if formatter == "compiled":
-        assert b",-0.0," in expected and expected.count(b"\n") == rows + 1
-
-
-def test_aborted_streams_leave_nothing(tmp_path, formatter):
-    full = _table(600, seed=3)
-    stream = csvwrite.CSVStream(tmp_path / "r.csv", full, chunk_bytes=2000)
-    stream.rows_ready(500)
-    stream.abort()
-    with csvwrite.CSVStream(tmp_path / "s.csv", full) as other:  # left without close: aborted
-        other.rows_ready(100)
-    assert list(tmp_path.iterdir()) == []
-    with pytest.raises(ValueError, match="the CSV stream is closed"):
-        stream.close(600)
-
-
-def test_a_non_finite_value_stops_the_stream_and_removes_the_file(tmp_path, formatter):
-    """Refused when its block is formatted: the error names the value, column, time and row."""
-    full = _table(600, seed=4)
-    full["y[1]"][420] = np.nan
-    stream = csvwrite.CSVStream(tmp_path / "r.csv", full, chunk_bytes=2000)
-    stream.rows_ready(600)
-    with pytest.raises(
-        DivergenceError, match=r"non-finite value \(nan\) of y\[1\] at t = 0\.42 s \(row 421\)"
-    ):
-        stream.close(600)
-    assert list(tmp_path.iterdir()) == []
-
-
-def test_a_writer_error_reaches_the_producer_at_its_next_call(tmp_path):
-    full = _table(100, seed=5)
-    full["x"][50] = np.inf
-    stream = csvwrite.CSVStream(tmp_path / "r.csv", full)
-    stream.rows_ready(100)
-    deadline = time.monotonic() + 30
-    while stream._error is None and time.monotonic() < deadline:  # the writer fails on row 51
-        time.sleep(1e-3)
-    with pytest.raises(DivergenceError, match=r"\(inf\) of x at t = 0\.05 s \(row 51\)"):
-        stream.rows_ready(100)
-    stream.abort()
-    assert list(tmp_path.iterdir()) == []
-
-
-def test_a_table_longer_than_the_columns_or_shorter_than_said_ready_is_refused(tmp_path):
-    full = _table(50, seed=6)
-    stream = csvwrite.CSVStream(tmp_path / "r.csv", full)
-    stream.rows_ready(40)
-    with pytest.raises(ValueError, match="a table of 30 rows: 40 are written, 50 at most"):
-        stream.close(30)
-    assert list(tmp_path.iterdir()) == []
-    with pytest.raises(ValueError, match="CSV columns differ in length"):
-        csvwrite.CSVStream(tmp_path / "r.csv", {"a": np.zeros(3), "b": np.zeros(4)})
-    assert list(tmp_path.iterdir()) == []
-
-
-def test_float64_and_int64_columns_are_formatted_in_place_others_block_by_block(tmp_path, formatter):
-    """In place (the stream reads the live arrays) and converted per block: the same bytes."""
-    full = _table(700, seed=7)
-    full["count"] = full["count"].astype(np.int64)
-    stream = _filled_in_chunks(tmp_path / "a.csv", full, 256, 700, chunk_bytes=5000)
-    assert stream._direct
-    expected = csvwrite.csv_bytes(full)
-    full["count"] = full["count"].astype(np.int16)
-    full["flag"] = full["count"] % 2 == 0
-    converted = _filled_in_chunks(tmp_path / "b.csv", full, 256, 700, chunk_bytes=5000)
-    assert not converted._direct
-    assert (tmp_path / "a.csv").read_bytes() == expected
-    assert (tmp_path / "b.csv").read_bytes() == csvwrite.csv_bytes(full)
-
-
-def test_close_formats_what_a_slow_writer_has_not_begun(tmp_path):
-    """A writer stuck in its block (no free core): close takes the rest, the bytes are the same."""
-    full = _table(2000, seed=8)
-    stream = csvwrite.CSVStream(tmp_path / "r.csv", full)
-    rows, started = stream._writer_blocks.rows, []
-
-    def slow_rows(*args, **kwargs):
-        started.append(args[2])
-        time.sleep(0.2)
-        yield from rows(*args, **kwargs)
-
-    stream._writer_blocks.rows = slow_rows
-    stream.rows_ready(100)
-    deadline = time.monotonic() + 30
-    while not started and time.monotonic() < deadline:  # the writer is in its block of rows 0..99
-        time.sleep(1e-3)
-    stream.close(2000)
-    assert started == [0] and stream.stats["batches"] == 1 and stream.stats["tail_rows"] == 1900
-    assert (tmp_path / "r.csv").read_bytes() == csvwrite.csv_bytes(full)
-
-
-def test_a_stream_that_cannot_start_its_writer_closes_its_file_and_leaves_nothing(tmp_path, monkeypatch):
-    import gc
-    import warnings
-
-    def refuse(*args):
-        raise RuntimeError("can't start new thread")
-
-    monkeypatch.setattr(csvwrite._thread, "start_new_thread", refuse)
-    with warnings.catch_warnings(record=True) as seen:
-        warnings.simplefilter("always", ResourceWarning)
-        with pytest.raises(RuntimeError, match="can't start new thread"):
-            csvwrite.CSVStream(tmp_path / "run.csv", {"time": np.zeros(3)})
-        gc.collect()
-    assert list(tmp_path.iterdir()) == []
-    assert not [w for w in seen if issubclass(w.category, ResourceWarning)]
 
 
 # --- the compiled formatter's arithmetic (c/csvfmt.c), proved for every exponent of a double ---

@@ -10,7 +10,7 @@ written as integers, strings double-quoted.  A NaN or infinity is refused
 (:class:`~dmeda_ctrl.errors.DivergenceError` naming the column and the row's time): a
 diverged run writes no table.
 
-The formatter is compiled once per process with the C compiler of
+The formatter is compiled once (and kept in the user cache) with the C compiler of
 :func:`~dmeda_ctrl.fmu.build.find_compiler`, like the stepping loop of :mod:`.cloop`; its
 table of 128-bit powers of ten is generated here with exact integer arithmetic.  Without a
 compiler (or with ``DMEDA_FMU_COMPILED_CSV=0``) the same text comes from the Python
@@ -19,31 +19,24 @@ fallback, slower (measured by ``dmeda bench fmu``, ``csv_fraction_of_stepping``)
 
 from __future__ import annotations
 
-import _thread
-import contextlib
 import ctypes
 import functools
 import os
-import threading
-import time
 from collections.abc import Iterator, Mapping
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 
 from dmeda_ctrl.errors import DivergenceError
-from dmeda_ctrl.io import atomic_path
 
 __all__ = [
     "csv_bytes",
     "csv_chunks",
-    "CSVStream",
     "formatter_status",
     "power_table",
     "K_RANGE",
     "MAX_CELL",
     "CHUNK_BYTES",
-    "WRITER_BLOCK_BYTES",
 ]
 
 #: Bytes the formatter may use per value, comma included ("-1.2345678901234567e-308," is 25).
@@ -89,7 +82,7 @@ def _header() -> str:
 
 @functools.cache
 def _library() -> Any:
-    """The compiled formatter (once per process), or why it is unavailable (a str)."""
+    """The compiled formatter's library (loaded once per process), or why it is unavailable (a str)."""
     if os.environ.get("DMEDA_FMU_COMPILED_CSV", "1") == "0":
         return "DMEDA_FMU_COMPILED_CSV=0"
     from .build import helper_library
@@ -97,11 +90,20 @@ def _library() -> Any:
     lib = helper_library("csvfmt.c", "the CSV formatter", {"csvfmt_pow10.h": _header()})
     if isinstance(lib, str):
         return lib
-    fn = lib.dmeda_csv_rows
-    fn.argtypes = [ctypes.c_int, ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-    fn.argtypes += [ctypes.c_void_p, ctypes.POINTER(ctypes.c_long)]
-    fn.restype = ctypes.c_long
-    return fn
+    vp, lg = ctypes.c_void_p, ctypes.c_long
+    signatures = {  # name: (argument types, result type)
+        "dmeda_csv_rows": ([ctypes.c_int, lg, lg, vp, vp, vp, vp, ctypes.POINTER(lg)], lg),
+        "dmeda_csv_stream_open": ([ctypes.c_int, vp, vp, vp, lg, ctypes.c_int, lg], vp),
+        "dmeda_csv_stream_ready": ([vp, lg], lg),
+        "dmeda_csv_stream_split": ([vp, lg, lg], lg),
+        "dmeda_csv_stream_stop": ([vp], lg),
+        "dmeda_csv_stream_facts": ([vp, ctypes.POINTER(lg)], None),
+        "dmeda_csv_stream_free": ([vp], None),
+    }
+    for name, (args, res) in signatures.items():
+        fn = getattr(lib, name)
+        fn.argtypes, fn.restype = args, res
+    return lib
 
 
 def formatter_status() -> str:
@@ -110,7 +112,7 @@ def formatter_status() -> str:
     Returns
     -------
     str
-        ``"compiled"`` when the C formatter is in use (built once per process), else the one-line
+        ``"compiled"`` when the C formatter is in use (loaded once per process), else the one-line
         reason the Python fallback writes: ``DMEDA_FMU_COMPILED_CSV=0``, no C compiler, or the
         compiler's failure.
     """
@@ -237,12 +239,10 @@ class _Blocks:
         if self.out is None:  # 64: csvfmt.c's fixed copies
             self.out = np.empty(rows * self.row_bytes + 64, dtype=np.uint8)
         out, m = self.out, len(arrays)
-        ptrs, strides, kinds, bases = self._prepare(arrays)
-        bad = ctypes.c_long(-1)
+        ptrs, strides, kinds = self._prepare(arrays)
+        bad, fmt = ctypes.c_long(-1), self.lib.dmeda_csv_rows
         for b0 in range(r0, r1, rows):
-            for j, a in enumerate(arrays):
-                ptrs[j] = bases[j] + b0 * a.strides[0]
-            size = self.lib(m, min(rows, r1 - b0), ptrs, strides, kinds, out.ctypes.data, ctypes.byref(bad))
+            size = fmt(m, b0, min(rows, r1 - b0), ptrs, strides, kinds, out.ctypes.data, ctypes.byref(bad))
             if size == -1:
                 row, col = divmod(int(bad.value), m)
                 _refuse_nonfinite(names, arrays, b0 + row, col, row0)
@@ -250,253 +250,32 @@ class _Blocks:
                 raise MemoryError("the CSV formatter could not allocate its scratch space")
             yield out.data[:size]
 
-    def _prepare(self, arrays: list[np.ndarray]) -> tuple[Any, Any, Any, list[int]]:
+    def _prepare(self, arrays: list[np.ndarray]) -> tuple[Any, Any, Any]:
         """The ctypes arguments of *arrays* (kept while the same list is formatted again)."""
         if self._layout is not None and self._layout[0] is arrays:
             return self._layout[1:]
-        m = len(arrays)
-        ptrs = (ctypes.c_void_p * m)()
-        strides = (ctypes.c_long * m)(*[a.strides[0] for a in arrays])
-        kinds = (ctypes.c_int * m)(*[int(a.dtype.kind != "f") for a in arrays])
-        self._layout = (arrays, ptrs, strides, kinds, [a.ctypes.data for a in arrays])
+        self._layout = (arrays, *column_arguments(arrays))
         return self._layout[1:]
 
 
-#: Buffer size of the writer thread's blocks of rows [bytes] (:class:`CSVStream`).
-WRITER_BLOCK_BYTES = 1 << 17
-
-#: Fewest rows left at :meth:`CSVStream.close` that are split between the writer and the closing thread.
-_MIN_SPLIT = 64
-
-
-class _Aborted(Exception):
-    """Thrown into the temporary file's context: the stream was abandoned (the file goes)."""
-
-
-class CSVStream:
-    """The CSV of :func:`csv_bytes` written while its columns are being filled, by a writer thread.
-
-    The columns are arrays of the table's full length, filled row by row in order (the record
-    arrays of a run).  :meth:`rows_ready` says how many leading rows are final; the writer
-    thread formats them, a block of at most :data:`WRITER_BLOCK_BYTES` at a time (the compiled
-    formatter releases the GIL, so on a second core this overlaps the producer's work), and
-    appends them to a temporary file beside *path*.  :meth:`close` shares what is left with
-    the writer (the writer the first half, the calling thread the second, and whatever the
-    writer has not begun of its half when that is done), appends it and renames the file
-    into place; :meth:`abort` stops the writer and removes the
-    temporary.  The text is byte for byte that of :func:`csv_bytes` of the first *rows* rows.
-    A NaN or infinity is refused when its block is formatted, before any of its text is
-    written: the stream stops and :meth:`close` (or the next :meth:`rows_ready`) raises
-    :class:`~dmeda_ctrl.errors.DivergenceError` with the temporary removed.
+def column_arguments(arrays: list[np.ndarray]) -> tuple[Any, Any, Any]:
+    """The compiled formatter's description of float64/int64 columns: pointers, strides, kinds.
 
     Parameters
     ----------
-    path : path
-        Target ``.csv`` file (written through :func:`dmeda_ctrl.io.atomic_path`).
-    columns : mapping
-        Column name -> 1-D array, all of the same length (the most rows the table can have).
-    chunk_bytes : int, optional
-        Buffer size of a block of rows [bytes] (default :data:`CHUNK_BYTES`).
+    arrays : list of numpy.ndarray
+        1-D float64 or int64 arrays (kept alive by the caller while the pointers are used).
 
-    Attributes
-    ----------
-    stats : dict
-        After :meth:`close`: ``rows``, ``bytes``, ``batches`` (blocks the writer formatted),
-        ``writer_cpu_seconds`` (CPU time of the writer thread), ``tail_rows`` (rows
-        :meth:`close` formatted itself) and ``close_wait_seconds`` (wall time of :meth:`close`).
-
-    Examples
-    --------
-    >>> import os, tempfile
-    >>> import numpy as np
-    >>> t, y = np.zeros(3), np.zeros(3)
-    >>> path = os.path.join(tempfile.mkdtemp(), "run.csv")
-    >>> stream = CSVStream(path, {"time": t, "y": y})
-    >>> t[0], y[0] = 0.0, 0.5
-    >>> stream.rows_ready(1)                   # row 0 is final: the writer may format it
-    >>> t[1], y[1] = 0.1, -0.0
-    >>> stream.close(2)                        # the table has two rows (the third stays unused)
-    >>> open(path).read()
-    'time,y\\n0.0,0.5\\n0.1,-0.0\\n'
+    Returns
+    -------
+    tuple of ctypes arrays
+        The columns' first elements' addresses, their byte strides and kinds (0 float, 1 integer).
     """
-
-    def __init__(
-        self, path: str | os.PathLike[str], columns: Mapping[str, Any], chunk_bytes: int | None = None
-    ) -> None:
-        self.names = list(columns)
-        self._columns = [np.asarray(v) for v in columns.values()]
-        if any(a.ndim != 1 for a in self._columns):
-            raise ValueError("CSV columns must be 1-D")
-        self._n = self._columns[0].size if self._columns else 0
-        if any(a.size != self._n for a in self._columns):
-            raise ValueError(f"CSV columns differ in length: {sorted({a.size for a in self._columns})}")
-        # float64/int64 columns are formatted in place; others are converted block by block
-        self._direct = all(a.dtype in (np.float64, np.int64) for a in self._columns)
-        # the writer's blocks are small (about 0.1 ms of formatting), so close() waits little for one
-        writer_bytes = min(CHUNK_BYTES if chunk_bytes is None else int(chunk_bytes), WRITER_BLOCK_BYTES)
-        self._writer_blocks = _Blocks(self.names, writer_bytes, self._n)
-        self._tail_blocks = _Blocks(self.names, chunk_bytes, self._n)
-        self._cond = threading.Condition()
-        # rows [0, _taken) are the writer's (written, or its current block while _busy); it
-        # takes none at or beyond _limit (close() formats those)
-        self._ready, self._taken, self._busy, self._limit = 0, 0, False, self._n
-        self._stop: str | None = None  # "close" (the closing thread takes the rest) or "abort"
-        self._closed = False
-        self._error: BaseException | None = None
-        self.stats: dict[str, Any] = {"rows": 0, "bytes": 0, "batches": 0, "writer_cpu_seconds": 0.0}
-        self._target = atomic_path(path)
-        tmp = self._target.__enter__()
-        fh: IO[bytes] | None = None
-        try:
-            fh = self._fh = open(tmp, "wb")  # noqa: SIM115 - closed by close()/abort()
-            header = (",".join(_quoted_name(k) for k in self.names) + "\n").encode()
-            fh.write(header)
-            self.stats["bytes"] = len(header)
-            # not threading.Thread: its start() waits until the new thread runs, milliseconds on
-            # a busy machine; the writer needs no join (close/abort wait for its block only)
-            _thread.start_new_thread(self._work, ())
-        except BaseException as exc:
-            if fh is not None:
-                fh.close()  # before the temporary goes
-            self._target.__exit__(type(exc), exc, exc.__traceback__)
-            raise
-
-    def __enter__(self) -> CSVStream:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if not self._closed:
-            self.abort()
-
-    def rows_ready(self, rows: int) -> None:
-        """Rows ``0 .. rows-1`` are final: the writer may format them.
-
-        Parameters
-        ----------
-        rows : int
-            Leading rows that will not change any more.
-
-        Raises
-        ------
-        DivergenceError, OSError
-            What stopped the writer (a non-finite value, a failed write).
-        """
-        if self._error is not None:
-            raise self._error
-        if rows > self._ready:
-            with self._cond:
-                self._ready = min(int(rows), self._n)
-                self._cond.notify_all()
-
-    def close(self, rows: int) -> None:
-        """End the table after *rows* rows: format what the writer has not taken, rename into place.
-
-        Parameters
-        ----------
-        rows : int
-            Rows of the table (at least those said ready, at most the columns' length).
-
-        Raises
-        ------
-        DivergenceError, OSError
-            What stopped the writer or the rest; the temporary is removed.
-        ValueError
-            *rows* outside the ready rows and the columns' length.
-        """
-        if self._closed:
-            raise ValueError("the CSV stream is closed")
-        if not self._ready <= rows <= self._n:
-            self.abort()
-            raise ValueError(f"a table of {rows} rows: {self._ready} are written, {self._n} at most")
-        began, rows = time.perf_counter(), int(rows)
-        with self._cond:  # the writer takes the first half of what is left, this thread the rest
-            start = self._taken
-            mid = start + (rows - start) // 2 if rows - start >= _MIN_SPLIT else start
-            self._ready, self._limit = max(self._ready, mid), mid
-            self._cond.notify_all()
-        try:
-            tail = [bytes(p) for p in self._pieces(self._tail_blocks, mid, rows)]
-            with self._cond:  # what the writer has not taken of its half: formatted here too
-                self._stop = "close"
-                front_start = self._taken
-                self._cond.notify_all()
-            front = [bytes(p) for p in self._pieces(self._tail_blocks, front_start, mid)]
-        except BaseException as exc:
-            self.abort()
-            if isinstance(exc, DivergenceError) and isinstance(self._error, DivergenceError):
-                raise self._error from None  # the writer's refusal is of an earlier row
-            raise
-        self._wait_idle()
-        if self._error is not None:
-            self.abort()
-            raise self._error
-        self._closed = True
-        try:
-            for piece in front + tail:
-                self._fh.write(piece)
-                self.stats["bytes"] += len(piece)
-            self._fh.close()
-        except BaseException as exc:
-            self._fh.close()
-            self._target.__exit__(type(exc), exc, exc.__traceback__)
-            raise
-        self._target.__exit__(None, None, None)
-        self.stats.update(rows=rows, tail_rows=rows - mid + max(0, mid - front_start))
-        self.stats["close_wait_seconds"] = time.perf_counter() - began
-
-    def abort(self) -> None:
-        """Stop the writer and remove the temporary (nothing is left of the table)."""
-        with self._cond:
-            self._stop = "abort"
-            self._cond.notify_all()
-        self._wait_idle()
-        if self._closed:
-            return
-        self._closed = True
-        self._fh.close()
-        stop = _Aborted("the CSV stream was abandoned")
-        with contextlib.suppress(_Aborted):
-            self._target.__exit__(_Aborted, stop, None)
-
-    def _wait_idle(self) -> None:
-        """Wait until the writer is between blocks (it takes no new one once stopped)."""
-        with self._cond:
-            while self._busy:
-                self._cond.wait()
-
-    def _work(self) -> None:
-        while True:
-            with self._cond:
-                while self._stop is None and min(self._ready, self._limit) <= self._taken:
-                    self._cond.wait()
-                if self._stop is not None:
-                    return
-                r0 = self._taken
-                r1 = min(self._ready, self._limit, r0 + self._writer_blocks.per_block)
-                self._taken, self._busy = r1, True
-            cpu = time.thread_time()
-            try:
-                for piece in self._pieces(self._writer_blocks, r0, r1):
-                    self._fh.write(piece)
-                    self.stats["bytes"] += len(piece)
-                self.stats["batches"] += 1
-            except BaseException as exc:  # noqa: BLE001 - handed to the producer (rows_ready/close)
-                self._error = exc
-            with self._cond:
-                self.stats["writer_cpu_seconds"] += time.thread_time() - cpu
-                self._busy = False
-                self._cond.notify_all()
-                if self._error is not None:
-                    return
-
-    def _pieces(self, blocks: _Blocks, r0: int, r1: int) -> Iterator[Any]:
-        """The text of rows ``r0:r1`` (formatted in place, or converted first)."""
-        if r1 <= r0:
-            return iter(())
-        if self._direct:
-            return blocks.rows(self._columns, True, r0, r1)
-        arrays, numeric = _prepared(dict(zip(self.names, (c[r0:r1] for c in self._columns))))
-        return blocks.rows(arrays, numeric, 0, r1 - r0, row0=r0)
+    m = len(arrays)
+    ptrs = (ctypes.c_void_p * m)(*[a.ctypes.data for a in arrays])
+    strides = (ctypes.c_long * m)(*[a.strides[0] for a in arrays])
+    kinds = (ctypes.c_int * m)(*[int(a.dtype.kind != "f") for a in arrays])
+    return ptrs, strides, kinds
 
 
 def _python_rows(names: list[str], arrays: list[np.ndarray], r0: int, r1: int, row0: int = 0) -> str:

@@ -61,7 +61,7 @@ CACHE_KIND = "fmu-helpers"
 #: Environment variable that switches the cache off when ``0``.
 SWITCH = "DMEDA_FMU_HELPER_CACHE"
 #: Compiler flags of every helper (part of the key).
-FLAGS: tuple[str, ...] = ("-shared", "-fPIC", "-O2")
+FLAGS: tuple[str, ...] = ("-shared", "-fPIC", "-O2", "-pthread")
 
 _C_DIR = Path(__file__).with_name("c")
 _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.MULTILINE)

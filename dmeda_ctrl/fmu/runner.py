@@ -21,7 +21,7 @@ from dmeda_ctrl.errors import FMUInputError
 from .adapter import FMUStop
 from .blocks import Block, FMUBlock
 from .cloop import CompiledLoop, compiled_loop
-from .csvwrite import CSVStream
+from .csvstream import CSVStream
 from .events import MEIntegrator
 from .native import NativeBlock, SignalBlock
 from .parallel import ParallelStepper, sources_of
@@ -57,7 +57,7 @@ def run_system(
     h_last : float, optional
         Length of the last step (default *h*): shorter to end at the stop time.
     csv : path, optional
-        A ``.csv`` file written while stepping (:class:`~dmeda_ctrl.fmu.csvwrite.CSVStream`,
+        A ``.csv`` file written while stepping (:class:`~dmeda_ctrl.fmu.csvstream.CSVStream`,
         fed after each checked chunk of steps), renamed into place when the run ends complete
         or terminated by an FMU, removed when it diverges, raises or ends by a discarded step.
 

@@ -1,0 +1,381 @@
+"""The CSV of a run written while it steps: a writer thread beside the stepping loop.
+
+:class:`CSVStream` formats the rows a run has finished (:meth:`CSVStream.rows_ready`) on a
+second thread and appends them to a temporary file; :meth:`CSVStream.close` shares what is left
+between that thread and the caller and renames the file into place, byte for byte
+:func:`~dmeda_ctrl.fmu.csvwrite.csv_bytes` of the rows.  With the compiled formatter and
+float64/int64 columns (a run's record arrays) the writer is a C thread of the formatter's library
+(``c/csvfmt.c``): it formats and writes without Python, so it never holds the GIL the stepping
+loop needs between its chunks.  Otherwise it is a Python thread around the same formatter (or
+the ``repr`` fallback).
+"""
+
+from __future__ import annotations
+
+import _thread
+import contextlib
+import ctypes
+import os
+import threading
+import time
+from collections.abc import Iterator, Mapping
+from typing import Any
+
+import numpy as np
+
+from dmeda_ctrl.errors import DivergenceError
+from dmeda_ctrl.io import atomic_path
+
+from . import csvwrite
+from .csvwrite import CHUNK_BYTES, _Blocks, _prepared, _quoted_name, _refuse_nonfinite
+
+__all__ = ["CSVStream", "WRITER_BLOCK_BYTES"]
+
+#: Buffer size of the writer thread's blocks of rows [bytes] (about 0.1 ms of formatting, so
+#: :meth:`CSVStream.close` waits little for the block under way).
+WRITER_BLOCK_BYTES = 1 << 17
+
+#: Fewest rows left at :meth:`CSVStream.close` that are split between the writer and the closing thread.
+_MIN_SPLIT = 64
+
+#: Whether the writer may be the compiled one (the tests switch it off to run the Python writer).
+_C_WRITER = True
+
+
+class _Aborted(Exception):
+    """Thrown into the temporary file's context: the stream was abandoned (the file goes)."""
+
+
+def _write_all(fd: int, data: Any) -> int:
+    view, done = memoryview(data).cast("B"), 0
+    while done < len(view):
+        done += os.write(fd, view[done:])
+    return done
+
+
+class CSVStream:
+    """The CSV of :func:`~dmeda_ctrl.fmu.csvwrite.csv_bytes` written while its columns fill.
+
+    The columns are arrays of the table's full length, filled row by row in order (the record
+    arrays of a run).  :meth:`rows_ready` says how many leading rows are final; the writer
+    thread formats them, a block of at most :data:`WRITER_BLOCK_BYTES` at a time, and appends
+    them to a temporary file beside *path*.  :meth:`close` shares what is left with the writer
+    (the writer the first half, the calling thread the second, and whatever the writer has not
+    begun of its half when that is done), appends it and renames the file into place;
+    :meth:`abort` stops the writer and removes the temporary.  The text is byte for byte that
+    of :func:`~dmeda_ctrl.fmu.csvwrite.csv_bytes` of the first *rows* rows.  A NaN or infinity
+    is refused when its block is formatted, before any of its text is written: the stream stops
+    and :meth:`close` (or the next :meth:`rows_ready`) raises
+    :class:`~dmeda_ctrl.errors.DivergenceError` with the temporary removed.
+
+    Parameters
+    ----------
+    path : path
+        Target ``.csv`` file (written through :func:`dmeda_ctrl.io.atomic_path`).
+    columns : mapping
+        Column name -> 1-D array, all of the same length (the most rows the table can have).
+    chunk_bytes : int, optional
+        Buffer size of a block of rows [bytes] (default :data:`~dmeda_ctrl.fmu.csvwrite.CHUNK_BYTES`).
+
+    Attributes
+    ----------
+    stats : dict
+        After :meth:`close`: ``rows``, ``bytes``, ``batches`` (blocks the writer formatted),
+        ``writer`` (``"compiled"`` or ``"python"``), ``writer_cpu_seconds`` (CPU time of the
+        writer thread), ``tail_rows`` (rows :meth:`close` formatted itself) and
+        ``close_wait_seconds`` (wall time of :meth:`close`).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import numpy as np
+    >>> t, y = np.zeros(3), np.zeros(3)
+    >>> path = os.path.join(tempfile.mkdtemp(), "run.csv")
+    >>> stream = CSVStream(path, {"time": t, "y": y})
+    >>> t[0], y[0] = 0.0, 0.5
+    >>> stream.rows_ready(1)                   # row 0 is final: the writer may format it
+    >>> t[1], y[1] = 0.1, -0.0
+    >>> stream.close(2)                        # the table has two rows (the third stays unused)
+    >>> open(path).read()
+    'time,y\\n0.0,0.5\\n0.1,-0.0\\n'
+    """
+
+    def __init__(
+        self, path: str | os.PathLike[str], columns: Mapping[str, Any], chunk_bytes: int | None = None
+    ) -> None:
+        self.names = list(columns)
+        self._columns = [np.asarray(v) for v in columns.values()]
+        if any(a.ndim != 1 for a in self._columns):
+            raise ValueError("CSV columns must be 1-D")
+        self._n = self._columns[0].size if self._columns else 0
+        if any(a.size != self._n for a in self._columns):
+            raise ValueError(f"CSV columns differ in length: {sorted({a.size for a in self._columns})}")
+        # float64/int64 columns are formatted in place; others are converted block by block
+        self._direct = all(a.dtype in (np.float64, np.int64) for a in self._columns)
+        writer_bytes = min(CHUNK_BYTES if chunk_bytes is None else int(chunk_bytes), WRITER_BLOCK_BYTES)
+        self._tail_blocks = _Blocks(self.names, chunk_bytes, self._n)
+        self._ready, self._closed = 0, False
+        self.stats: dict[str, Any] = {"rows": 0, "bytes": 0, "batches": 0, "writer_cpu_seconds": 0.0}
+        self._target = atomic_path(path)
+        tmp = self._target.__enter__()
+        self._fd = -1
+        try:
+            self._fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+            header = (",".join(_quoted_name(k) for k in self.names) + "\n").encode()
+            self.stats["bytes"] = _write_all(self._fd, header)
+            lib = csvwrite._library()
+            if _C_WRITER and self._direct and not isinstance(lib, str):
+                self._writer: _CWriter | _PythonWriter = _CWriter(self, lib, writer_bytes)
+            else:
+                self._writer = _PythonWriter(self, _Blocks(self.names, writer_bytes, self._n))
+        except BaseException as exc:
+            if self._fd >= 0:
+                os.close(self._fd)  # before the temporary goes
+            self._target.__exit__(type(exc), exc, exc.__traceback__)
+            raise
+
+    def __enter__(self) -> CSVStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if not self._closed:
+            self.abort()
+
+    def rows_ready(self, rows: int) -> None:
+        """Rows ``0 .. rows-1`` are final: the writer may format them.
+
+        Parameters
+        ----------
+        rows : int
+            Leading rows that will not change any more.
+
+        Raises
+        ------
+        DivergenceError, OSError
+            What stopped the writer (a non-finite value, a failed write).
+        """
+        rows = min(int(rows), self._n)
+        if rows > self._ready:
+            self._ready = rows
+            self._writer.ready(rows)
+        error = self._writer.error()
+        if error is not None:
+            raise error
+
+    def close(self, rows: int) -> None:
+        """End the table after *rows* rows: format what the writer has not taken, rename into place.
+
+        Parameters
+        ----------
+        rows : int
+            Rows of the table (at least those said ready, at most the columns' length).
+
+        Raises
+        ------
+        DivergenceError, OSError
+            What stopped the writer or the rest; the temporary is removed.
+        ValueError
+            *rows* outside the ready rows and the columns' length.
+        """
+        if self._closed:
+            raise ValueError("the CSV stream is closed")
+        if not self._ready <= rows <= self._n:
+            self.abort()
+            raise ValueError(f"a table of {rows} rows: {self._ready} are written, {self._n} at most")
+        began, rows = time.perf_counter(), int(rows)
+        try:  # the writer takes the first half of what is left, this thread the rest
+            mid = self._writer.split(rows)
+            tail = [bytes(p) for p in self._pieces(mid, rows)]
+            front_start = self._writer.stop()  # what it has not taken of its half: formatted here too
+            front = [bytes(p) for p in self._pieces(front_start, mid)]
+        except BaseException as exc:
+            self.abort()
+            error = self._writer.error()
+            if isinstance(exc, DivergenceError) and isinstance(error, DivergenceError):
+                raise error from None  # the writer's refusal is of an earlier row
+            raise
+        error = self._writer.error()
+        if error is not None:
+            self.abort()
+            raise error
+        self._closed = True
+        try:
+            for piece in front + tail:
+                self.stats["bytes"] += _write_all(self._fd, piece)
+            os.close(self._fd)
+        except BaseException as exc:
+            with contextlib.suppress(OSError):
+                os.close(self._fd)
+            self._target.__exit__(type(exc), exc, exc.__traceback__)
+            raise
+        self._target.__exit__(None, None, None)
+        self.stats.update(self._writer.facts())
+        self._writer.release()
+        self.stats["bytes"] += self.stats.pop("writer_bytes")
+        self.stats.update(rows=rows, tail_rows=rows - mid + max(0, mid - front_start))
+        self.stats["close_wait_seconds"] = time.perf_counter() - began
+
+    def abort(self) -> None:
+        """Stop the writer and remove the temporary (nothing is left of the table)."""
+        self._writer.stop()
+        self._writer.release()
+        if self._closed:
+            return
+        self._closed = True
+        os.close(self._fd)
+        stop = _Aborted("the CSV stream was abandoned")
+        with contextlib.suppress(_Aborted):
+            self._target.__exit__(_Aborted, stop, None)
+
+    def _pieces(self, r0: int, r1: int, blocks: _Blocks | None = None) -> Iterator[Any]:
+        """The text of rows ``r0:r1`` (formatted in place, or converted first)."""
+        blocks = self._tail_blocks if blocks is None else blocks
+        if r1 <= r0:
+            return iter(())
+        if self._direct:
+            return blocks.rows(self._columns, True, r0, r1)
+        arrays, numeric = _prepared(dict(zip(self.names, (c[r0:r1] for c in self._columns))))
+        return blocks.rows(arrays, numeric, 0, r1 - r0, row0=r0)
+
+
+class _CWriter:
+    """The compiled writer thread (``c/csvfmt.c``): formats and writes with no Python, no GIL."""
+
+    def __init__(self, stream: CSVStream, lib: Any, block_bytes: int) -> None:
+        self._stream, self._lib = stream, lib
+        # the pointers stay valid: the stream keeps its columns
+        self._args = csvwrite.column_arguments(stream._columns)
+        row_bytes = csvwrite.MAX_CELL * len(stream.names) + 1
+        per_block = max(1, block_bytes // row_bytes)
+        handle = lib.dmeda_csv_stream_open(len(stream.names), *self._args, stream._n, stream._fd, per_block)
+        if not handle:
+            raise MemoryError("the CSV writer thread could not be started (memory or threads)")
+        self._h: int | None = handle
+        self._error: BaseException | None = None
+        self._taken: int | None = None
+
+    def ready(self, rows: int) -> None:
+        self._lib.dmeda_csv_stream_ready(self._h, rows)
+
+    def split(self, rows: int) -> int:
+        return int(self._lib.dmeda_csv_stream_split(self._h, rows, _MIN_SPLIT))
+
+    def stop(self) -> int:
+        if self._h is not None and self._taken is None:
+            self._taken = int(self._lib.dmeda_csv_stream_stop(self._h))
+        return self._taken or 0
+
+    def _facts(self) -> list[int]:
+        out = (ctypes.c_long * 5)()
+        self._lib.dmeda_csv_stream_facts(self._h, out)
+        return list(out)
+
+    def error(self) -> BaseException | None:
+        if self._error is not None or self._h is None:
+            return self._error
+        err, bad = self._facts()[:2]
+        if err == -1:
+            row, col = divmod(bad, len(self._stream.names))
+            try:
+                _refuse_nonfinite(self._stream.names, self._stream._columns, row, col)
+            except DivergenceError as exc:
+                self._error = exc
+        elif err == -2:
+            self._error = MemoryError("the CSV writer thread could not allocate its scratch space")
+        elif err > 0:
+            self._error = OSError(err, f"writing the CSV: {os.strerror(err)}")
+        return self._error
+
+    def facts(self) -> dict[str, Any]:
+        _, _, written, batches, cpu_ns = self._facts()
+        return {
+            "writer": "compiled",
+            "writer_bytes": written,
+            "batches": batches,
+            "writer_cpu_seconds": cpu_ns * 1e-9,
+        }
+
+    def release(self) -> None:
+        if self._h is not None:
+            self.error()  # kept: the facts go with the handle
+            self._lib.dmeda_csv_stream_free(self._h)
+            self._h = None
+
+
+class _PythonWriter:
+    """A Python writer thread around the formatter (non-numeric columns, or no compiled library)."""
+
+    def __init__(self, stream: CSVStream, blocks: _Blocks) -> None:
+        self._stream, self._blocks = stream, blocks
+        self._cond = threading.Condition()
+        # rows [0, _taken) are the writer's (written, or its current block while _busy); it
+        # takes none at or beyond _limit (close() formats those)
+        self._ready, self._taken, self._busy, self._limit = 0, 0, False, stream._n
+        self._stop = False
+        self._error: BaseException | None = None
+        self._facts: dict[str, Any] = {
+            "writer": "python",
+            "writer_bytes": 0,
+            "batches": 0,
+            "writer_cpu_seconds": 0.0,
+        }
+        # not threading.Thread: its start() waits until the new thread runs, milliseconds on
+        # a busy machine; the writer needs no join (close/abort wait for its block only)
+        _thread.start_new_thread(self._work, ())
+
+    def ready(self, rows: int) -> None:
+        with self._cond:
+            self._ready = rows
+            self._cond.notify_all()
+
+    def split(self, rows: int) -> int:
+        """Leave the writer the first half of rows ``_taken:rows`` (all final); the middle row."""
+        with self._cond:
+            start = self._taken
+            mid = start + (rows - start) // 2 if rows - start >= _MIN_SPLIT else start
+            self._ready, self._limit = max(self._ready, mid), mid
+            self._cond.notify_all()
+            return mid
+
+    def stop(self) -> int:
+        """Take no new block; wait until the current one is written."""
+        with self._cond:
+            self._stop = True
+            self._cond.notify_all()
+            while self._busy:
+                self._cond.wait()
+            return self._taken
+
+    def error(self) -> BaseException | None:
+        return self._error
+
+    def facts(self) -> dict[str, Any]:
+        return dict(self._facts)
+
+    def release(self) -> None:
+        return None
+
+    def _work(self) -> None:
+        stream = self._stream
+        while True:
+            with self._cond:
+                while not self._stop and min(self._ready, self._limit) <= self._taken:
+                    self._cond.wait()
+                if self._stop:
+                    return
+                r0 = self._taken
+                r1 = min(self._ready, self._limit, r0 + self._blocks.per_block)
+                self._taken, self._busy = r1, True
+            cpu = time.thread_time()
+            try:
+                for piece in stream._pieces(r0, r1, self._blocks):
+                    self._facts["writer_bytes"] += _write_all(stream._fd, piece)
+                self._facts["batches"] += 1
+            except BaseException as exc:  # noqa: BLE001 - handed to the producer (rows_ready/close)
+                self._error = exc
+            with self._cond:
+                self._facts["writer_cpu_seconds"] += time.thread_time() - cpu
+                self._busy = False
+                self._cond.notify_all()
+                if self._error is not None:
+                    return

@@ -1,0 +1,233 @@
+"""dmeda_ctrl.fmu.csvstream.CSVStream: the CSV written while its columns fill, byte for byte csv_bytes'."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+import pytest
+
+from dmeda_ctrl.errors import DivergenceError
+from dmeda_ctrl.fmu import csvstream, csvwrite
+
+
+@pytest.fixture(params=["compiled", "python", "fallback"])
+def writer(request, monkeypatch):
+    """The compiled writer thread, a Python writer around the compiled formatter, and the fallback."""
+    if request.param == "fallback":
+        monkeypatch.setattr(csvwrite, "_library", lambda: "switched off in the test")
+    elif csvwrite.formatter_status() != "compiled":
+        pytest.fail(f"the compiled CSV formatter is unavailable: {csvwrite.formatter_status()}")
+    if request.param == "python":
+        monkeypatch.setattr(csvstream, "_C_WRITER", False)
+    return request.param
+
+
+def _table(n: int, seed: int) -> dict[str, np.ndarray]:
+    """Values with hard digits (random bit patterns), -0.0, a strided view and an int32 column."""
+    rng = np.random.default_rng(seed)
+    bits = rng.integers(0, 2**64, size=3 * n, dtype=np.uint64).view(np.float64)
+    v = bits[np.isfinite(bits)][:n]
+    v[::7] = -0.0
+    pair = np.c_[v, -v]
+    return {
+        "time": np.arange(n) * 1e-3,
+        "x": v,
+        "neg": pair[:, 1],  # strided, as a record array's column is
+        "count": np.arange(n, dtype=np.int32) - 5,
+        "y[1]": rng.standard_normal(n),
+    }
+
+
+def _filled_in_chunks(path, full, chunk, rows, chunk_bytes=None):
+    """Fill empty columns row block by row block, saying each block ready; end after *rows*."""
+    live = {k: np.zeros_like(v) for k, v in full.items()}
+    live["neg"] = np.zeros((len(full["neg"]), 2))[:, 1]  # keep the strided layout
+    stream = csvstream.CSVStream(path, live, chunk_bytes=chunk_bytes)
+    for r0 in range(0, rows, chunk):
+        r1 = min(rows, r0 + chunk)
+        for k, v in full.items():
+            live[k][r0:r1] = v[r0:r1]
+        if r1 < rows:
+            stream.rows_ready(r1)
+    stream.close(rows)
+    return stream
+
+
+@pytest.mark.parametrize(("rows", "chunk"), [(700, 256), (700, 7), (1, 256), (300, 300)])
+def test_the_streamed_file_is_csv_bytes_of_the_rows_written(tmp_path, writer, rows, chunk):
+    """Several chunks, small blocks, a one-row table, a table shorter than its columns: same bytes."""
+    full = _table(800, seed=rows + chunk)
+    path = tmp_path / "r.csv"
+    stream = _filled_in_chunks(path, full, chunk, rows, chunk_bytes=2000)  # blocks of 12 rows
+    expected = csvwrite.csv_bytes({k: v[:rows] for k, v in full.items()})
+    assert path.read_bytes() == expected and list(tmp_path.iterdir()) == [path]
+    assert stream.stats["rows"] == rows and stream.stats["bytes"] == len(expected)
+    assert stream.stats["writer_cpu_seconds"] >= 0.0 and stream.stats["close_wait_seconds"] >= 0.0
+    if writer == "compiled":
+        assert b",-0.0," in expected and expected.count(b"\n") == rows + 1
+
+
+def test_aborted_streams_leave_nothing(tmp_path, writer):
+    full = _table(600, seed=3)
+    stream = csvstream.CSVStream(tmp_path / "r.csv", full, chunk_bytes=2000)
+    stream.rows_ready(500)
+    stream.abort()
+    with csvstream.CSVStream(tmp_path / "s.csv", full) as other:  # left without close: aborted
+        other.rows_ready(100)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ValueError, match="the CSV stream is closed"):
+        stream.close(600)
+
+
+def test_a_non_finite_value_stops_the_stream_and_removes_the_file(tmp_path, writer):
+    """Refused when its block is formatted: the error names the value, column, time and row."""
+    full = _table(600, seed=4)
+    full["y[1]"][420] = np.nan
+    stream = csvstream.CSVStream(tmp_path / "r.csv", full, chunk_bytes=2000)
+    stream.rows_ready(600)
+    with pytest.raises(
+        DivergenceError, match=r"non-finite value \(nan\) of y\[1\] at t = 0\.42 s \(row 421\)"
+    ):
+        stream.close(600)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_writer_error_reaches_the_producer_at_its_next_call(tmp_path, writer):
+    full = _table(100, seed=5)
+    full["x"][50] = np.inf
+    stream = csvstream.CSVStream(tmp_path / "r.csv", full)
+    stream.rows_ready(100)
+    deadline = time.monotonic() + 30
+    while stream._writer.error() is None and time.monotonic() < deadline:  # the writer fails on row 51
+        time.sleep(1e-3)
+    with pytest.raises(DivergenceError, match=r"\(inf\) of x at t = 0\.05 s \(row 51\)"):
+        stream.rows_ready(100)
+    stream.abort()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_table_longer_than_the_columns_or_shorter_than_said_ready_is_refused(tmp_path):
+    full = _table(50, seed=6)
+    stream = csvstream.CSVStream(tmp_path / "r.csv", full)
+    stream.rows_ready(40)
+    with pytest.raises(ValueError, match="a table of 30 rows: 40 are written, 50 at most"):
+        stream.close(30)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ValueError, match="CSV columns differ in length"):
+        csvstream.CSVStream(tmp_path / "r.csv", {"a": np.zeros(3), "b": np.zeros(4)})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_float64_and_int64_columns_are_formatted_in_place_others_block_by_block(tmp_path, writer):
+    """In place (the stream reads the live arrays) and converted per block: the same bytes."""
+    full = _table(700, seed=7)
+    full["count"] = full["count"].astype(np.int64)
+    stream = _filled_in_chunks(tmp_path / "a.csv", full, 256, 700, chunk_bytes=5000)
+    assert stream._direct
+    expected = csvwrite.csv_bytes(full)
+    full["count"] = full["count"].astype(np.int16)
+    full["flag"] = full["count"] % 2 == 0
+    converted = _filled_in_chunks(tmp_path / "b.csv", full, 256, 700, chunk_bytes=5000)
+    assert not converted._direct
+    assert (tmp_path / "a.csv").read_bytes() == expected
+    assert (tmp_path / "b.csv").read_bytes() == csvwrite.csv_bytes(full)
+
+
+def test_close_formats_what_a_slow_writer_has_not_begun(tmp_path, monkeypatch):
+    """A Python writer stuck in its block (no free core): close takes the rest, the same bytes."""
+    monkeypatch.setattr(csvstream, "_C_WRITER", False)
+    full = _table(2000, seed=8)
+    stream = csvstream.CSVStream(tmp_path / "r.csv", full)
+    blocks = stream._writer._blocks
+    rows, started = blocks.rows, []
+
+    def slow_rows(*args, **kwargs):
+        started.append(args[2])
+        time.sleep(0.2)
+        yield from rows(*args, **kwargs)
+
+    blocks.rows = slow_rows
+    stream.rows_ready(100)
+    deadline = time.monotonic() + 30
+    while not started and time.monotonic() < deadline:  # the writer is in its block of rows 0..99
+        time.sleep(1e-3)
+    stream.close(2000)
+    assert started == [0] and stream.stats["batches"] == 1 and stream.stats["tail_rows"] == 1900
+    assert (tmp_path / "r.csv").read_bytes() == csvwrite.csv_bytes(full)
+
+
+def test_a_stream_that_cannot_start_its_python_writer_closes_its_file_and_leaves_nothing(
+    tmp_path, monkeypatch
+):
+    import gc
+    import warnings
+
+    def refuse(*args):
+        raise RuntimeError("can't start new thread")
+
+    monkeypatch.setattr(csvstream, "_C_WRITER", False)
+    monkeypatch.setattr(csvstream._thread, "start_new_thread", refuse)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always", ResourceWarning)
+        with pytest.raises(RuntimeError, match="can't start new thread"):
+            csvstream.CSVStream(tmp_path / "run.csv", {"time": np.zeros(3)})
+        gc.collect()
+    assert list(tmp_path.iterdir()) == []
+    assert not [w for w in seen if issubclass(w.category, ResourceWarning)]
+
+
+def test_a_stream_whose_compiled_writer_cannot_start_closes_its_file_and_leaves_nothing(
+    tmp_path, monkeypatch
+):
+    lib = csvwrite._library()
+    if isinstance(lib, str):
+        pytest.fail(f"the compiled CSV formatter is unavailable: {lib}")
+    monkeypatch.setattr(lib, "dmeda_csv_stream_open", lambda *args: None)
+    with pytest.raises(MemoryError, match="the CSV writer thread could not be started"):
+        csvstream.CSVStream(tmp_path / "run.csv", {"time": np.zeros(3)})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_numeric_columns_take_the_compiled_writer_others_the_python_one(tmp_path, writer):
+    full = _table(300, seed=9)
+    direct = _filled_in_chunks(
+        tmp_path / "a.csv", {k: v.astype(np.float64) for k, v in full.items()}, 100, 300
+    )
+    converted = _filled_in_chunks(tmp_path / "b.csv", full, 100, 300)  # an int32 column: converted
+    assert direct.stats["writer"] == ("compiled" if writer == "compiled" else "python")
+    assert converted.stats["writer"] == "python"
+    assert (tmp_path / "a.csv").read_bytes() == csvwrite.csv_bytes(
+        {k: v.astype(np.float64) for k, v in full.items()}
+    )
+
+
+def test_a_failed_write_of_the_writer_reaches_the_producer_and_leaves_nothing(tmp_path, monkeypatch, writer):
+    """The writer's write fails (a full disk: /dev/full): the error, and no file."""
+    if not os.path.exists("/dev/full"):
+        pytest.skip("needs /dev/full (Linux)")
+    real_open, header = os.open, []
+
+    def full_disk(path, flags, mode=0o777):
+        real_open(path, flags, mode)  # the temporary exists, as it would
+        return real_open("/dev/full", os.O_WRONLY)
+
+    def header_only_once(fd, data):  # the header is written by the stream itself, before the writer
+        if not header:
+            header.append(data)
+            return len(data)
+        return real_write_all(fd, data)
+
+    real_write_all = csvstream._write_all
+    monkeypatch.setattr(csvstream.os, "open", full_disk)
+    monkeypatch.setattr(csvstream, "_write_all", header_only_once)
+    stream = csvstream.CSVStream(tmp_path / "r.csv", _table(200, seed=10))
+    stream.rows_ready(200)
+    with pytest.raises(OSError, match="No space left on device"):
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            stream.rows_ready(200)
+            time.sleep(1e-3)
+    stream.abort()
+    assert list(tmp_path.iterdir()) == []
