@@ -209,8 +209,7 @@ def test_a_failed_write_of_the_writer_reaches_the_producer_and_leaves_nothing(tm
         pytest.skip("needs /dev/full (Linux)")
     real_open, header = os.open, []
 
-    def full_disk(path, flags, mode=0o777):
-        real_open(path, flags, mode)  # the temporary exists, as it would
+    def full_disk(path, flags, mode=0o777):  # the temporary exists (atomic_path made it)
         return real_open("/dev/full", os.O_WRONLY)
 
     def header_only_once(fd, data):  # the header is written by the stream itself, before the writer

@@ -120,7 +120,9 @@ class CSVStream:
         tmp = self._target.__enter__()
         self._fd = -1
         try:
-            self._fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+            # the temporary is new and empty: not truncated (ext4 writes a file truncated on open
+            # out when it is closed, about 0.1 ms a megabyte: auto_da_alloc)
+            self._fd = os.open(tmp, os.O_WRONLY)
             header = (",".join(_quoted_name(k) for k in self.names) + "\n").encode()
             self.stats["bytes"] = _write_all(self._fd, header)
             lib = csvwrite._library()

@@ -247,7 +247,9 @@ def write_columns(path: str | os.PathLike[str], columns: Mapping[str, Any]) -> N
     """
     fmt = result_format(path)
     if fmt == "csv":
-        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        # "r+b": the new, empty temporary is not truncated (ext4 writes a file truncated on open
+        # out when it is closed, about 0.1 ms a megabyte: auto_da_alloc)
+        with atomic_path(path) as tmp, open(tmp, "r+b") as fh:
             for piece in csv_chunks(columns):  # a non-finite value raises: the temporary goes
                 fh.write(piece)
         return
@@ -255,7 +257,7 @@ def write_columns(path: str | os.PathLike[str], columns: Mapping[str, Any]) -> N
     require_finite_columns(arrays)
     if fmt == "mat":
         arrays = _mat_variables(arrays)
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+    with atomic_path(path) as tmp, open(tmp, "r+b") as fh:  # not truncated, as above
         if fmt == "npz":
             np.savez(fh, **arrays)
         else:
