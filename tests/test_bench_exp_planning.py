@@ -196,10 +196,16 @@ def test_fmu_peer_rows_name_each_engine():
         "csv_fraction_of_stepping": None,
         "csv_values_per_second": None,
         "csv_stream_added_wall_fraction": None,
+        "csv_stream_added_wall_fraction_free_core": None,
+        "csv_stream_open_close_ms": None,
         "csv_stream_added_cpu_fraction": None,
         "fmpy_vs_dmeda_max_difference": 0.0,
     }
     assert rows[1]["libcosim_us_per_step"] is None and rows[1]["dmeda_to_libcosim"] is None
+    timed = _peer_rows(
+        {"systems": {"robot": {**row, "csv_stream_open_ms": 0.25, "csv_stream_close_ms": 0.5}}}
+    )
+    assert timed[0]["csv_stream_open_close_ms"] == 0.75
 
 
 def test_fmu_thread_rows_give_the_speedup_over_one_thread():

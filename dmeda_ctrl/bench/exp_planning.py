@@ -380,6 +380,9 @@ def fmu(ctx: BenchContext) -> ExperimentResult:
         "fmu",
         duration=1.0 if ctx.quick else 5.0,
         repeats=1 if ctx.quick else 5,
+        # the CSV written while stepping: over the robot system's 10 s run of the issue that set
+        # the target (a file's opening and closing cost a fixed 0.3-0.5 ms beside the steps)
+        stream_duration=1.0 if ctx.quick else 10.0,
     )
     rows = [
         {
@@ -454,11 +457,21 @@ def _peer_rows(peers: dict[str, Any]) -> list[dict[str, Any]]:
                 "csv_fraction_of_stepping": row.get("csv_fraction_of_stepping"),
                 "csv_values_per_second": row.get("csv_values_per_second"),
                 "csv_stream_added_wall_fraction": row.get("csv_stream_added_wall_fraction"),
+                "csv_stream_added_wall_fraction_free_core": row.get(
+                    "csv_stream_added_wall_fraction_free_core"
+                ),
+                "csv_stream_open_close_ms": _sum_or_none(
+                    row.get("csv_stream_open_ms"), row.get("csv_stream_close_ms")
+                ),
                 "csv_stream_added_cpu_fraction": row.get("csv_stream_added_cpu_fraction"),
                 "fmpy_vs_dmeda_max_difference": row["fmpy_vs_dmeda_max_difference"],
             }
         )
     return rows
+
+
+def _sum_or_none(*values: float | None) -> float | None:
+    return None if any(v is None for v in values) else float(sum(v for v in values if v is not None))
 
 
 def _flat(d: Any, prefix: str = "") -> dict[str, Any]:

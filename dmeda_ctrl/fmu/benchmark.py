@@ -168,6 +168,7 @@ def cosim_benchmark(
     config: Any = None,
     peers: bool = True,
     threads: int = 2,
+    stream_duration: float | None = None,
 ) -> dict[str, Any]:
     """Steps/s of the master (one CS FMU, one ME FMU, plant+controller) beside the hand loop and native.
 
@@ -189,6 +190,9 @@ def cosim_benchmark(
     threads : int
         Threads of :func:`~dmeda_ctrl.fmu.threadbench.thread_benchmark` (four heavy CS FMUs
         with 1 and *threads* threads, into ``threads``); 0 leaves it out.
+    stream_duration : float, optional
+        Simulated time of the peer benchmark's runs with the CSV written while stepping
+        (default *duration*).
 
     Returns
     -------
@@ -217,7 +221,11 @@ def cosim_benchmark(
             "hand_loop": lambda: hand_loop(cs, loop, duration, step),
         }
         cases, results = _interleaved(runs, int(repeats))
-        peer = peer_benchmark(Path(tmp), duration, step, int(repeats)) if peers else None
+        peer = (
+            peer_benchmark(Path(tmp), duration, step, int(repeats), stream_duration=stream_duration)
+            if peers
+            else None
+        )
         par = (
             thread_benchmark(Path(tmp), duration, rounds=max(3, int(repeats)), threads=threads)
             if threads

@@ -35,8 +35,10 @@ __all__ = ["CSVStream", "WRITER_BLOCK_BYTES"]
 #: :meth:`CSVStream.close` waits little for the block under way).
 WRITER_BLOCK_BYTES = 1 << 17
 
-#: Fewest rows left at :meth:`CSVStream.close` that are split between the writer and the closing thread.
-_MIN_SPLIT = 64
+#: Fewest values left at :meth:`CSVStream.close` that are split between the writer and the closing
+#: thread; fewer are left to the writer (formatting them costs less than the closing thread's
+#: fresh buffer: its page faults, about 0.1 ms).
+_MIN_SPLIT_CELLS = 16384
 
 #: Whether the writer may be the compiled one (the tests switch it off to run the Python writer).
 _C_WRITER = True
@@ -44,6 +46,11 @@ _C_WRITER = True
 
 class _Aborted(Exception):
     """Thrown into the temporary file's context: the stream was abandoned (the file goes)."""
+
+
+def _min_split(stream: CSVStream) -> int:
+    """Fewest rows :meth:`CSVStream.close` shares with the writer (:data:`_MIN_SPLIT_CELLS`)."""
+    return max(1, _MIN_SPLIT_CELLS // max(1, len(stream.names)))
 
 
 def _write_all(fd: int, data: Any) -> int:
@@ -82,8 +89,9 @@ class CSVStream:
     stats : dict
         After :meth:`close`: ``rows``, ``bytes``, ``batches`` (blocks the writer formatted),
         ``writer`` (``"compiled"`` or ``"python"``), ``writer_cpu_seconds`` (CPU time of the
-        writer thread), ``tail_rows`` (rows :meth:`close` formatted itself) and
-        ``close_wait_seconds`` (wall time of :meth:`close`).
+        writer thread), ``tail_rows`` (rows :meth:`close` formatted itself),
+        ``open_seconds`` (wall time of the constructor: the temporary, the header, the writer's
+        start) and ``close_wait_seconds`` (wall time of :meth:`close`).
 
     Examples
     --------
@@ -103,6 +111,7 @@ class CSVStream:
     def __init__(
         self, path: str | os.PathLike[str], columns: Mapping[str, Any], chunk_bytes: int | None = None
     ) -> None:
+        began = time.perf_counter()
         self.names = list(columns)
         self._columns = [np.asarray(v) for v in columns.values()]
         if any(a.ndim != 1 for a in self._columns):
@@ -114,6 +123,7 @@ class CSVStream:
         self._direct = all(a.dtype in (np.float64, np.int64) for a in self._columns)
         writer_bytes = min(CHUNK_BYTES if chunk_bytes is None else int(chunk_bytes), WRITER_BLOCK_BYTES)
         self._tail_blocks = _Blocks(self.names, chunk_bytes, self._n)
+        self._front_blocks = _Blocks(self.names, chunk_bytes, self._n)  # beside the tail's buffer
         self._ready, self._closed = 0, False
         self.stats: dict[str, Any] = {"rows": 0, "bytes": 0, "batches": 0, "writer_cpu_seconds": 0.0}
         self._target = atomic_path(path)
@@ -135,6 +145,7 @@ class CSVStream:
                 os.close(self._fd)  # before the temporary goes
             self._target.__exit__(type(exc), exc, exc.__traceback__)
             raise
+        self.stats["open_seconds"] = time.perf_counter() - began
 
     def __enter__(self) -> CSVStream:
         return self
@@ -187,9 +198,9 @@ class CSVStream:
         began, rows = time.perf_counter(), int(rows)
         try:  # the writer takes the first half of what is left, this thread the rest
             mid = self._writer.split(rows)
-            tail = [bytes(p) for p in self._pieces(mid, rows)]
+            tail = self._text(mid, rows, self._tail_blocks)
             front_start = self._writer.stop()  # what it has not taken of its half: formatted here too
-            front = [bytes(p) for p in self._pieces(front_start, mid)]
+            front = self._text(front_start, mid, self._front_blocks)
         except BaseException as exc:
             self.abort()
             error = self._writer.error()
@@ -219,7 +230,7 @@ class CSVStream:
 
     def abort(self) -> None:
         """Stop the writer and remove the temporary (nothing is left of the table)."""
-        self._writer.stop()
+        self._writer.stop(now=True)
         self._writer.release()
         if self._closed:
             return
@@ -228,6 +239,12 @@ class CSVStream:
         stop = _Aborted("the CSV stream was abandoned")
         with contextlib.suppress(_Aborted):
             self._target.__exit__(_Aborted, stop, None)
+
+    def _text(self, r0: int, r1: int, blocks: _Blocks) -> list[Any]:
+        """The text of rows ``r0:r1`` kept until written: the buffer itself if it is one block."""
+        if r1 - r0 <= blocks.per_block:
+            return list(self._pieces(r0, r1, blocks))
+        return [bytes(p) for p in self._pieces(r0, r1, blocks)]  # the buffer is reused: copies
 
     def _pieces(self, r0: int, r1: int, blocks: _Blocks | None = None) -> Iterator[Any]:
         """The text of rows ``r0:r1`` (formatted in place, or converted first)."""
@@ -260,11 +277,11 @@ class _CWriter:
         self._lib.dmeda_csv_stream_ready(self._h, rows)
 
     def split(self, rows: int) -> int:
-        return int(self._lib.dmeda_csv_stream_split(self._h, rows, _MIN_SPLIT))
+        return int(self._lib.dmeda_csv_stream_split(self._h, rows, _min_split(self._stream)))
 
-    def stop(self) -> int:
+    def stop(self, now: bool = False) -> int:
         if self._h is not None and self._taken is None:
-            self._taken = int(self._lib.dmeda_csv_stream_stop(self._h))
+            self._taken = int(self._lib.dmeda_csv_stream_stop(self._h, int(now)))
         return self._taken or 0
 
     def _facts(self) -> list[int]:
@@ -334,12 +351,12 @@ class _PythonWriter:
         """Leave the writer the first half of rows ``_taken:rows`` (all final); the middle row."""
         with self._cond:
             start = self._taken
-            mid = start + (rows - start) // 2 if rows - start >= _MIN_SPLIT else start
+            mid = start + (rows - start) // 2 if rows - start >= _min_split(self._stream) else start
             self._ready, self._limit = max(self._ready, mid), mid
             self._cond.notify_all()
             return mid
 
-    def stop(self) -> int:
+    def stop(self, now: bool = False) -> int:
         """Take no new block; wait until the current one is written."""
         with self._cond:
             self._stop = True

@@ -99,7 +99,7 @@ def _library() -> Any:
         "dmeda_csv_stream_open": ([ctypes.c_int, vp, vp, vp, lg, ctypes.c_int, lg], vp),
         "dmeda_csv_stream_ready": ([vp, lg], lg),
         "dmeda_csv_stream_split": ([vp, lg, lg], lg),
-        "dmeda_csv_stream_stop": ([vp], lg),
+        "dmeda_csv_stream_stop": ([vp, ctypes.c_int], lg),
         "dmeda_csv_stream_facts": ([vp, ctypes.POINTER(lg)], None),
         "dmeda_csv_stream_free": ([vp], None),
     }
@@ -239,8 +239,9 @@ class _Blocks:
             for b0 in range(r0, r1, rows):
                 yield _python_rows(names, arrays, b0, min(r1, b0 + rows), row0).encode()
             return
-        if self.out is None:  # 64: csvfmt.c's fixed copies
-            self.out = np.empty(rows * self.row_bytes + 64, dtype=np.uint8)
+        need = min(rows, r1 - r0) * self.row_bytes + 64  # 64: csvfmt.c's fixed copies
+        if self.out is None or self.out.size < need:  # sized to the rows asked (a short tail: small)
+            self.out = np.empty(need, dtype=np.uint8)
         out, m = self.out, len(arrays)
         ptrs, strides, kinds = self._prepare(arrays)
         bad, fmt = ctypes.c_long(-1), self.lib.dmeda_csv_rows

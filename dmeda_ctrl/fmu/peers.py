@@ -207,9 +207,13 @@ def stream_cost(
     """What writing the CSV while stepping adds, from *pairs* runs with and without it, interleaved.
 
     Each pair runs the system without a result file and with ``--csv`` streamed (the order
-    alternating between pairs) and compares the whole runs.  The CSV is removed before each
-    pair: replacing an existing file by a rename makes ext4 write the new one out first
-    (``auto_da_alloc``), milliseconds that any writer of that file pays.
+    alternating between pairs).  The time the CSV adds is the streamed run's stepping loop over
+    the plain one's, plus the stream's opening (the temporary, the header, the writer's start)
+    and its closing (the rows left, the rename): everything between the FMUs' set-up and the
+    renamed file that the CSV costs, without the set-up's own scatter (instantiating the FMUs
+    varies by more than the loop takes).  The CSV is removed before each pair: replacing an
+    existing file by a rename makes ext4 write the new one out first (``auto_da_alloc``),
+    milliseconds that any writer of that file pays.
 
     Parameters
     ----------
@@ -224,12 +228,14 @@ def stream_cost(
     Returns
     -------
     list of dict
-        Per pair: ``added_wall_fraction`` (wall time the CSV adds to the run over the stepping
-        loop's wall time without it), ``added_cpu_fraction`` (CPU time of all threads it adds
+        Per pair: ``added_wall_fraction`` (the wall time the CSV adds, as above, over the plain
+        loop's), ``loop_slowdown_fraction`` (the streamed loop over the plain one, minus 1),
+        ``open_ms`` and ``close_ms`` (the stream's opening and closing), ``tail_rows`` (rows the
+        closing thread formatted), ``added_run_wall_fraction`` (the whole runs' difference: the
+        set-up's scatter included), ``added_cpu_fraction`` (CPU time of all threads the CSV adds
         over the loop's CPU time), ``writer_cpu_fraction`` (the writer thread's CPU time over
-        the loop's), ``close_wait_fraction`` (the time from the last step to the renamed file
-        over the loop's wall time) and ``control_speedup`` (two threads hashing against one,
-        just before: about 2 when a second core was free, about 1 when it was not).
+        the loop's) and ``control_speedup`` (two threads hashing against one, just before:
+        about 2 when a second core was free, about 1 when it was not).
     """
     out = []
     data = bytes(4 * 2**20)
@@ -241,15 +247,19 @@ def stream_cost(
         csv.unlink(missing_ok=True)
         runs = {k: run_dmeda(spec, duration, step, stream=k) for k in kinds}
         plain, streamed = runs[None], runs[csv]
-        facts = streamed["stream"]
+        facts, loop = streamed["stream"], plain["wall_seconds"]
+        fixed = facts["open_seconds"] + facts["close_wait_seconds"]
         out.append(
             {
-                "added_wall_fraction": (streamed["run_wall_seconds"] - plain["run_wall_seconds"])
-                / plain["wall_seconds"],
+                "added_wall_fraction": (streamed["wall_seconds"] - loop + fixed) / loop,
+                "loop_slowdown_fraction": streamed["wall_seconds"] / loop - 1.0,
+                "open_ms": 1e3 * facts["open_seconds"],
+                "close_ms": 1e3 * facts["close_wait_seconds"],
+                "tail_rows": float(facts["tail_rows"]),
+                "added_run_wall_fraction": (streamed["run_wall_seconds"] - plain["run_wall_seconds"]) / loop,
                 "added_cpu_fraction": (streamed["run_cpu_seconds"] - plain["run_cpu_seconds"])
                 / plain["cpu_seconds"],
                 "writer_cpu_fraction": facts["writer_cpu_seconds"] / plain["cpu_seconds"],
-                "close_wait_fraction": facts["close_wait_seconds"] / plain["wall_seconds"],
                 "control_speedup": one / two,
             }
         )
@@ -478,6 +488,7 @@ def peer_benchmark(
     step: float = 1e-3,
     repeats: int = 3,
     reference_fmus: str | os.PathLike[str] | None = None,
+    stream_duration: float | None = None,
 ) -> dict[str, Any]:
     """µs per communication step of dmeda, the FMPy hand loop and libcosim on both systems.
 
@@ -491,6 +502,9 @@ def peer_benchmark(
         Interleaved rounds; the least CPU time per engine is reported.
     reference_fmus : path, optional
         Folder of built FMI 2 Reference FMUs (see :func:`chain_system`).
+    stream_duration : float, optional
+        Simulated time of the runs that measure the CSV written while stepping (default
+        *duration*; ``dmeda bench fmu`` uses 10 s, the run of the issue that set the target).
 
     Returns
     -------
@@ -498,11 +512,11 @@ def peer_benchmark(
         Per system: ``us_per_step`` and ``wall_us_per_step`` per engine, ``ratio_to_libcosim``,
         ``csv_fraction_of_stepping`` (CPU time of writing dmeda's result as CSV after the run,
         atomically, over its stepping loop's), ``csv_columns`` and ``csv_values_per_second``;
-        the CSV written while stepping (:func:`stream_cost`, medians over ``csv_stream_pairs``
-        interleaved pairs, three per round): ``csv_stream_added_wall_fraction`` (the target
-        ≤ 0.2; its range beside), ``csv_stream_added_cpu_fraction``,
-        ``csv_stream_writer_cpu_fraction``, ``csv_stream_close_wait_fraction`` and
-        ``csv_stream_control_speedup``; ``csv_stream_added_wall_fraction_free_core``, the
+        the CSV written while stepping (:func:`stream_cost` over ``csv_stream_duration``, medians
+        over ``csv_stream_pairs`` interleaved pairs, three per round):
+        ``csv_stream_added_wall_fraction`` (the target ≤ 0.2; its range beside) and the other
+        keys of :func:`stream_cost` with the prefix ``csv_stream_``;
+        ``csv_stream_added_wall_fraction_free_core``, the
         median over the ``csv_stream_pairs_with_a_free_core`` pairs whose control speed-up
         was at least 1.8 (None without one);
         ``load_average_before``/``load_average_after`` and ``cpu_count`` (the machine's load:
@@ -530,6 +544,8 @@ def peer_benchmark(
         engines["libcosim"] = run_libcosim
     out: dict[str, Any] = {"duration": duration, "step": step, "systems": {}, "skipped": skipped}
     out["csv_formatter"] = formatter
+    stream_duration = duration if stream_duration is None else float(stream_duration)
+    out["csv_stream_duration"] = stream_duration
     out["load_average_before"] = _load()
     streamed = Path(folder) / "peer_streamed.csv"
     for spec in specs:
@@ -540,7 +556,7 @@ def peer_benchmark(
                 r = run(spec, duration, step)
                 if name not in best or r["cpu_seconds"] < best[name]["cpu_seconds"]:
                     best[name] = r
-            pairs += stream_cost(spec, duration, step, streamed)
+            pairs += stream_cost(spec, stream_duration, step, streamed)
         row: dict[str, Any] = {
             name: {
                 "us_per_step": 1e6 * r["cpu_seconds"] / r["steps"],

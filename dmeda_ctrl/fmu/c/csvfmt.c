@@ -265,7 +265,7 @@ typedef struct {
     pthread_mutex_t mu;
     pthread_cond_t cv;
     long ready, taken, limit;
-    int stop, joined;
+    int stop, finish, joined, waiting; /* finish: take what is left up to the limit, then end */
     long err, bad, bytes, batches, cpu_ns; /* err: 0, an errno, -1 non-finite (row*ncols+col in bad), -2 memory */
 } csv_stream;
 
@@ -282,12 +282,27 @@ static int write_all(int fd, const char *p, long n) {
     return 0;
 }
 
+/* Rows ready for the writer and not taken, up to the limit. */
+static long available(const csv_stream *s) { return (s->ready < s->limit ? s->ready : s->limit) - s->taken; }
+
+/* Whether the writer has a whole block to take (or all that is left before the limit): it is
+   woken for no less, so a producer whose chunks are small wakes it a block at a time (a wake-up
+   of a sleeping core is a costly interrupt under a hypervisor). */
+static int block_due(const csv_stream *s) {
+    long left = s->limit - s->taken, avail = available(s);
+    return avail > 0 && avail >= (left < s->block_rows ? left : s->block_rows);
+}
+
 static void *stream_work(void *arg) {
     csv_stream *s = arg;
     pthread_mutex_lock(&s->mu);
     for (;;) {
-        while (!s->stop && (s->ready < s->limit ? s->ready : s->limit) <= s->taken) pthread_cond_wait(&s->cv, &s->mu);
-        if (s->stop) break;
+        while (!s->stop && !s->finish && !block_due(s)) {
+            s->waiting = 1;
+            pthread_cond_wait(&s->cv, &s->mu);
+            s->waiting = 0;
+        }
+        if (s->stop || available(s) <= 0) break;
         long r0 = s->taken, end = s->ready < s->limit ? s->ready : s->limit;
         long r1 = end - r0 > s->block_rows ? r0 + s->block_rows : end;
         s->taken = r1;
@@ -366,32 +381,35 @@ long dmeda_csv_stream_ready(void *h, long rows) {
     pthread_mutex_lock(&s->mu);
     if (rows > s->ready) {
         s->ready = rows;
-        pthread_cond_signal(&s->cv);
+        if (s->waiting && block_due(s)) pthread_cond_signal(&s->cv);
     }
     long err = s->err;
     pthread_mutex_unlock(&s->mu);
     return err;
 }
 
-/* Rows 0 .. rows - 1 are final: leave the writer the first half of those it has not taken (all
-   of them if fewer than min_split), take no row beyond.  Returns the first row it will not take. */
+/* Rows 0 .. rows - 1 are final: leave the writer the first half of those it has not taken, or
+   all of them if fewer than min_split (then it ends when they are written); it takes no row
+   beyond.  Returns the first row it will not take. */
 long dmeda_csv_stream_split(void *h, long rows, long min_split) {
     csv_stream *s = h;
     pthread_mutex_lock(&s->mu);
     long start = s->taken;
-    long mid = rows - start >= min_split ? start + (rows - start) / 2 : start;
+    long mid = rows - start >= min_split ? start + (rows - start) / 2 : rows;
     if (mid > s->ready) s->ready = mid;
     if (mid < s->limit) s->limit = mid;
+    if (mid == rows) s->finish = 1;
     pthread_cond_broadcast(&s->cv);
     pthread_mutex_unlock(&s->mu);
     return mid;
 }
 
-/* Take no new block, wait for the current one, join the thread.  Returns the rows it took. */
-long dmeda_csv_stream_stop(void *h) {
+/* Take no new block (unless a split left it all and not now: then none beyond the limit), wait
+   for the current one, join the thread.  Returns the rows it took. */
+long dmeda_csv_stream_stop(void *h, int now) {
     csv_stream *s = h;
     pthread_mutex_lock(&s->mu);
-    s->stop = 1;
+    if (now || !s->finish) s->stop = 1;
     pthread_cond_broadcast(&s->cv);
     pthread_mutex_unlock(&s->mu);
     if (!s->joined) {
@@ -416,7 +434,7 @@ void dmeda_csv_stream_facts(void *h, long *out) {
 /* Stop (if not stopped) and release; the caller closes the file. */
 void dmeda_csv_stream_free(void *h) {
     csv_stream *s = h;
-    dmeda_csv_stream_stop(s);
+    dmeda_csv_stream_stop(s, 1);
     pthread_mutex_destroy(&s->mu);
     pthread_cond_destroy(&s->cv);
     stream_free(s);
