@@ -198,6 +198,8 @@ def test_fmu_peer_rows_name_each_engine():
         "csv_stream_added_wall_fraction": None,
         "csv_stream_added_wall_fraction_free_core": None,
         "csv_stream_open_close_ms": None,
+        "csv_stream_loop_slowdown_fraction": None,
+        "sibling_thread_slowdown_fraction": None,
         "csv_stream_added_cpu_fraction": None,
         "fmpy_vs_dmeda_max_difference": 0.0,
     }

@@ -63,6 +63,7 @@ def test_peer_benchmark_states_why_libcosim_is_missing(monkeypatch, tmp_path):
         "csv_stream_tail_rows",
         "csv_stream_added_run_wall_fraction",
         "csv_stream_control_speedup",
+        "csv_stream_sibling_slowdown_fraction",
         "csv_stream_pairs_with_a_free_core",
         "csv_stream_added_wall_fraction_free_core",
     }
@@ -70,6 +71,7 @@ def test_peer_benchmark_states_why_libcosim_is_missing(monkeypatch, tmp_path):
     assert row["csv_stream_pairs"] == 3 and lo <= row["csv_stream_added_wall_fraction"] <= hi
     assert row["csv_stream_writer_cpu_fraction"] >= 0 and row["csv_stream_close_ms"] > 0
     assert row["csv_stream_open_ms"] > 0 and out["csv_stream_duration"] == 0.02
+    assert row["csv_stream_sibling_slowdown_fraction"] > -1.0  # a ratio of wall times, minus 1
     fixed = 1e-3 * (row["csv_stream_open_ms"] + row["csv_stream_close_ms"])  # medians: not exact sums
     assert row["csv_stream_added_wall_fraction"] > row["csv_stream_loop_slowdown_fraction"] or fixed == 0
     assert (tmp_path / "peer_streamed.csv").read_text().count("\n") == 1 + 21  # header, 20 steps

@@ -463,6 +463,8 @@ def _peer_rows(peers: dict[str, Any]) -> list[dict[str, Any]]:
                 "csv_stream_open_close_ms": _sum_or_none(
                     row.get("csv_stream_open_ms"), row.get("csv_stream_close_ms")
                 ),
+                "csv_stream_loop_slowdown_fraction": row.get("csv_stream_loop_slowdown_fraction"),
+                "sibling_thread_slowdown_fraction": row.get("csv_stream_sibling_slowdown_fraction"),
                 "csv_stream_added_cpu_fraction": row.get("csv_stream_added_cpu_fraction"),
                 "fmpy_vs_dmeda_max_difference": row["fmpy_vs_dmeda_max_difference"],
             }

@@ -32,9 +32,11 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import hashlib
 import math
 import os
 import sys
+import threading
 import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
@@ -54,6 +56,7 @@ __all__ = [
     "chain_system",
     "run_dmeda",
     "stream_cost",
+    "sibling_slowdown",
     "thread_control",
     "run_fmpy",
     "run_libcosim",
@@ -264,6 +267,47 @@ def stream_cost(
             }
         )
     return out
+
+
+def sibling_slowdown(spec: PeerSystem, duration: float, step: float, runs: int = 3) -> float:
+    """How much an unrelated busy thread on the other core slows dmeda's stepping loop.
+
+    The loop's wall time with a thread hashing beside it (``hashlib`` releases the GIL: it
+    only competes for the hardware) over the loop alone, least of *runs* each, minus 1: the
+    part of :func:`stream_cost`'s ``loop_slowdown_fraction`` that any work on the second core
+    would cost (on a virtual machine whose two CPUs share a physical core, not small).
+
+    Parameters
+    ----------
+    spec : PeerSystem
+    duration, step : float
+        Simulated time and communication step [s].
+    runs : int
+        Runs of each kind (interleaved).
+
+    Returns
+    -------
+    float
+        The slowdown fraction (0: none).
+    """
+    data, busy = bytes(8 * 2**20), threading.Event()
+
+    def hashing() -> None:
+        while busy.is_set():
+            hashlib.sha256(data).digest()
+
+    alone, beside = float("inf"), float("inf")
+    for _ in range(max(1, int(runs))):
+        alone = min(alone, run_dmeda(spec, duration, step)["wall_seconds"])
+        busy.set()
+        other = threading.Thread(target=hashing, daemon=True)
+        other.start()
+        try:
+            beside = min(beside, run_dmeda(spec, duration, step)["wall_seconds"])
+        finally:
+            busy.clear()
+            other.join()
+    return beside / alone - 1.0
 
 
 class _HandFMU:
@@ -516,6 +560,8 @@ def peer_benchmark(
         over ``csv_stream_pairs`` interleaved pairs, three per round):
         ``csv_stream_added_wall_fraction`` (the target ≤ 0.2; its range beside) and the other
         keys of :func:`stream_cost` with the prefix ``csv_stream_``;
+        ``csv_stream_sibling_slowdown_fraction`` (:func:`sibling_slowdown`: what an unrelated
+        busy thread costs the loop, the control of ``csv_stream_loop_slowdown_fraction``);
         ``csv_stream_added_wall_fraction_free_core``, the
         median over the ``csv_stream_pairs_with_a_free_core`` pairs whose control speed-up
         was at least 1.8 (None without one);
@@ -551,12 +597,14 @@ def peer_benchmark(
     for spec in specs:
         best: dict[str, dict[str, Any]] = {}
         pairs: list[dict[str, float]] = []
+        sibling: list[float] = []
         for _ in range(max(1, int(repeats))):
             for name, run in engines.items():
                 r = run(spec, duration, step)
                 if name not in best or r["cpu_seconds"] < best[name]["cpu_seconds"]:
                     best[name] = r
             pairs += stream_cost(spec, stream_duration, step, streamed)
+            sibling.append(sibling_slowdown(spec, stream_duration, step, runs=1))
         row: dict[str, Any] = {
             name: {
                 "us_per_step": 1e6 * r["cpu_seconds"] / r["steps"],
@@ -577,6 +625,7 @@ def peer_benchmark(
         ]
         free = [p["added_wall_fraction"] for p in pairs if p["control_speedup"] >= _FREE_CORE]
         row["csv_stream_pairs_with_a_free_core"] = len(free)
+        row["csv_stream_sibling_slowdown_fraction"] = float(np.median(sibling))
         row["csv_stream_added_wall_fraction_free_core"] = float(np.median(free)) if free else None
         d, f = dm["values"], best["fmpy_loop"]["values"]
         row["fmpy_vs_dmeda_max_difference"] = max(float(np.max(np.abs(d[k] - f[k]))) for k in d)
