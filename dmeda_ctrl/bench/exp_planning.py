@@ -380,8 +380,8 @@ def fmu(ctx: BenchContext) -> ExperimentResult:
         "fmu",
         duration=1.0 if ctx.quick else 5.0,
         repeats=1 if ctx.quick else 5,
-        # the CSV written while stepping: over the robot system's 10 s run of the issue that set
-        # the target (a file's opening and closing cost a fixed 0.3-0.5 ms beside the steps)
+        # the CSV written while stepping: over 10 s runs (a file's opening and closing cost a
+        # fixed 0.3-0.5 ms, which 5 s runs' 2 ms of stepping would mostly measure)
         stream_duration=1.0 if ctx.quick else 10.0,
     )
     rows = [

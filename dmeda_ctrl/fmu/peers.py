@@ -548,7 +548,8 @@ def peer_benchmark(
         Folder of built FMI 2 Reference FMUs (see :func:`chain_system`).
     stream_duration : float, optional
         Simulated time of the runs that measure the CSV written while stepping (default
-        *duration*; ``dmeda bench fmu`` uses 10 s, the run of the issue that set the target).
+        *duration*; ``dmeda bench fmu`` uses 10 s: a file's opening and closing cost a fixed
+        0.3-0.5 ms, which a 5 s run's 2 ms of stepping would mostly measure).
 
     Returns
     -------
