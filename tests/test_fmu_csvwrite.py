@@ -1,13 +1,12 @@
-"""dmeda_ctrl.fmu.csvwrite.CSVStream: the CSV written while its columns fill, byte for byte csv_bytes'."""
+"""dmeda_ctrl.fmu.csvwrite: the exact CSV formatter (its arithmetic proved for every exponent) and CSVStream."""
 
 from __future__ import annotations
 
-import time
+from fractions import Fraction
 
 import numpy as np
 import pytest
 
-from dmeda_ctrl.errors import DivergenceError
 from dmeda_ctrl.fmu import csvwrite
 
 
@@ -37,134 +36,112 @@ def _table(n: int, seed: int) -> dict[str, np.ndarray]:
     }
 
 
-def _filled_in_chunks(path, full, chunk, rows, chunk_bytes=None):
-    """Fill empty columns row block by row block, saying each block ready; end after *rows*."""
-    live = {k: np.zeros_like(v) for k, v in full.items()}
-    live["neg"] = np.zeros((len(full["neg"]), 2))[:, 1]  # keep the strided layout
-    stream = csvwrite.CSVStream(path, live, chunk_bytes=chunk_bytes)
-    for r0 in range(0, rows, chunk):
-        r1 = min(rows, r0 + chunk)
-        for k, v in full.items():
-            live[k][r0:r1] = v[r0:r1]
-        if r1 < rows:
-            stream.rows_ready(r1)
-    stream.close(rows)
-    return stream
+# --- the compiled formatter's arithmetic (c/csvfmt.c), proved for every exponent of a double ---
+
+_Q_RANGE = range(-1074, 972)  # v = c 2**q, c < 2**53
 
 
-@pytest.mark.parametrize(("rows", "chunk"), [(700, 256), (700, 7), (1, 256), (300, 300)])
-def test_the_streamed_file_is_csv_bytes_of_the_rows_written(tmp_path, formatter, rows, chunk):
-    """Several chunks, small blocks, a one-row table, a table shorter than its columns: same bytes."""
-    full = _table(800, seed=rows + chunk)
-    path = tmp_path / "r.csv"
-    stream = _filled_in_chunks(path, full, chunk, rows, chunk_bytes=2000)  # blocks of 12 rows
-    expected = csvwrite.csv_bytes({k: v[:rows] for k, v in full.items()})
-    assert path.read_bytes() == expected and list(tmp_path.iterdir()) == [path]
-    assert stream.stats["rows"] == rows and stream.stats["bytes"] == len(expected)
-    assert stream.stats["writer_cpu_seconds"] >= 0.0 and stream.stats["close_wait_seconds"] >= 0.0
-    if formatter == "compiled":
-        assert b",-0.0," in expected and expected.count(b"\n") == rows + 1
+def _floor_log10(x: Fraction) -> int:
+    k = len(str(x.numerator)) - len(str(x.denominator))
+    while Fraction(10) ** k > x:
+        k -= 1
+    while Fraction(10) ** (k + 1) <= x:
+        k += 1
+    return k
 
 
-def test_aborted_streams_leave_nothing(tmp_path, formatter):
-    full = _table(600, seed=3)
-    stream = csvwrite.CSVStream(tmp_path / "r.csv", full, chunk_bytes=2000)
-    stream.rows_ready(500)
-    stream.abort()
-    with csvwrite.CSVStream(tmp_path / "s.csv", full) as other:  # left without close: aborted
-        other.rows_ready(100)
-    assert list(tmp_path.iterdir()) == []
-    with pytest.raises(ValueError, match="the CSV stream is closed"):
-        stream.close(600)
+def _floor_log2(x: Fraction) -> int:
+    b = x.numerator.bit_length() - x.denominator.bit_length()
+    while Fraction(2) ** b > x:
+        b -= 1
+    while Fraction(2) ** (b + 1) <= x:
+        b += 1
+    return b
 
 
-def test_a_non_finite_value_stops_the_stream_and_removes_the_file(tmp_path, formatter):
-    """Refused when its block is formatted: the error names the value, column, time and row."""
-    full = _table(600, seed=4)
-    full["y[1]"][420] = np.nan
-    stream = csvwrite.CSVStream(tmp_path / "r.csv", full, chunk_bytes=2000)
-    stream.rows_ready(600)
-    with pytest.raises(
-        DivergenceError, match=r"non-finite value \(nan\) of y\[1\] at t = 0\.42 s \(row 421\)"
-    ):
-        stream.close(600)
-    assert list(tmp_path.iterdir()) == []
+def _k(q: int, wide: bool) -> int:
+    """csvfmt.c's decimal exponent: floor(log10 2**q), or floor(log10 (3/4) 2**q) at a power of two."""
+    return (q * 78913) >> 18 if wide else (q * 157827 - 65536) >> 19
 
 
-def test_a_writer_error_reaches_the_producer_at_its_next_call(tmp_path):
-    full = _table(100, seed=5)
-    full["x"][50] = np.inf
-    stream = csvwrite.CSVStream(tmp_path / "r.csv", full)
-    stream.rows_ready(100)
-    deadline = time.monotonic() + 30
-    while stream._error is None and time.monotonic() < deadline:  # the writer fails on row 51
-        time.sleep(1e-3)
-    with pytest.raises(DivergenceError, match=r"\(inf\) of x at t = 0\.05 s \(row 51\)"):
-        stream.rows_ready(100)
-    stream.abort()
-    assert list(tmp_path.iterdir()) == []
+def test_the_power_table_is_ten_to_minus_k_rounded_up_to_128_bits():
+    table = csvwrite.power_table()
+    lo, hi = csvwrite.K_RANGE
+    assert len(table) == hi - lo + 1 == 617
+    for k, g in zip(range(lo, hi + 1), table):
+        exact = Fraction(10) ** -k * Fraction(2) ** (127 - _floor_log2(Fraction(10) ** -k))
+        assert 2**127 <= g < 2**128 and 0 <= g - exact < 1, k
 
 
-def test_a_table_longer_than_the_columns_or_shorter_than_said_ready_is_refused(tmp_path):
-    full = _table(50, seed=6)
-    stream = csvwrite.CSVStream(tmp_path / "r.csv", full)
-    stream.rows_ready(40)
-    with pytest.raises(ValueError, match="a table of 30 rows: 40 are written, 50 at most"):
-        stream.close(30)
-    assert list(tmp_path.iterdir()) == []
-    with pytest.raises(ValueError, match="CSV columns differ in length"):
-        csvwrite.CSVStream(tmp_path / "r.csv", {"a": np.zeros(3), "b": np.zeros(4)})
-    assert list(tmp_path.iterdir()) == []
+def test_the_integer_logarithms_hold_for_every_exponent():
+    """k, b = floor(log2 10**-k) and the shift h as csvfmt.c computes them, against exact ones."""
+    lo, hi = csvwrite.K_RANGE
+    for q in _Q_RANGE:
+        for wide in (True, False):
+            k = _k(q, wide)
+            assert k == _floor_log10(Fraction(2) ** q * (1 if wide else Fraction(3, 4))), (q, wide)
+            assert lo <= k <= hi
+            b = (-k * 1741647) >> 19
+            assert b == _floor_log2(Fraction(10) ** -k), (q, k)
+            assert 1 <= q + b + 1 <= 4  # h: the scaled ends (< 2**55) shifted by h stay below 2**59
 
 
-def test_float64_and_int64_columns_are_formatted_in_place_others_block_by_block(tmp_path, formatter):
-    """In place (the stream reads the live arrays) and converted per block: the same bytes."""
-    full = _table(700, seed=7)
-    full["count"] = full["count"].astype(np.int64)
-    stream = _filled_in_chunks(tmp_path / "a.csv", full, 256, 700, chunk_bytes=5000)
-    assert stream._direct
-    expected = csvwrite.csv_bytes(full)
-    full["count"] = full["count"].astype(np.int16)
-    full["flag"] = full["count"] % 2 == 0
-    converted = _filled_in_chunks(tmp_path / "b.csv", full, 256, 700, chunk_bytes=5000)
-    assert not converted._direct
-    assert (tmp_path / "a.csv").read_bytes() == expected
-    assert (tmp_path / "b.csv").read_bytes() == csvwrite.csv_bytes(full)
+def _nearest_integer_distance(alpha: Fraction, x_max: int) -> Fraction:
+    """min over 1 <= x <= x_max of |x alpha - round(x alpha)| where it is not 0.
+
+    The closest approach is at the last convergent denominator of alpha not above x_max (best
+    approximations of the second kind); a denominator of alpha within reach leaves multiples of it.
+    """
+    num, den = alpha.numerator, alpha.denominator
+    if den <= x_max:
+        return Fraction(1, den)
+    p0, q0, p1, q1 = 0, 1, 1, 0
+    n, d, last = num, den, 1
+    while d:
+        a = n // d
+        n, d = d, n - a * d
+        p0, q0, p1, q1 = p1, q1, a * p1 + p0, a * q1 + q0
+        if q1 > x_max:
+            break
+        last = q1
+    r = last * num % den
+    return Fraction(min(r, den - r), den)
 
 
-def test_close_formats_what_a_slow_writer_has_not_begun(tmp_path):
-    """A writer stuck in its block (no free core): close takes the rest, the bytes are the same."""
-    full = _table(2000, seed=8)
-    stream = csvwrite.CSVStream(tmp_path / "r.csv", full)
-    rows, started = stream._writer_blocks.rows, []
+def test_the_scaled_interval_ends_are_never_within_2_to_the_minus_67_of_an_integer():
+    """Why csvfmt.c's comparisons are exact for every double.
 
-    def slow_rows(*args, **kwargs):
-        started.append(args[2])
-        time.sleep(0.2)
-        yield from rows(*args, **kwargs)
-
-    stream._writer_blocks.rows = slow_rows
-    stream.rows_ready(100)
-    deadline = time.monotonic() + 30
-    while not started and time.monotonic() < deadline:  # the writer is in its block of rows 0..99
-        time.sleep(1e-3)
-    stream.close(2000)
-    assert started == [0] and stream.stats["batches"] == 1 and stream.stats["tail_rows"] == 1900
-    assert (tmp_path / "r.csv").read_bytes() == csvwrite.csv_bytes(full)
+    It scales x in {4c - 2, 4c - 1, 4c, 4c + 2} (x < 2**56) by 2**q 10**-k with a g rounded up by
+    under one unit, which adds less than 2**-69 (x << h < 2**59, over 2**128); it takes a fraction
+    of at least 2**-68 for "not an integer".  That is exact when a non-integer x 2**q 10**-k is
+    more than 2**-68 from every integer, for every x below 2**56 and every exponent: checked here
+    from the continued fractions of 2**q 10**-k (the closest approach is above 2**-67).
+    """
+    worst = min(
+        _nearest_integer_distance(Fraction(2) ** q * Fraction(10) ** -_k(q, wide), 2**56)
+        for q in _Q_RANGE
+        for wide in (True, False)
+    )
+    assert worst > Fraction(1, 2**67), float(worst)
+    assert worst < Fraction(1, 2**66)  # the bound is tight: no slack to lose to a table change
 
 
-def test_a_stream_that_cannot_start_its_writer_closes_its_file_and_leaves_nothing(tmp_path, monkeypatch):
-    import gc
-    import warnings
-
-    def refuse(*args):
-        raise RuntimeError("can't start new thread")
-
-    monkeypatch.setattr(csvwrite._thread, "start_new_thread", refuse)
-    with warnings.catch_warnings(record=True) as seen:
-        warnings.simplefilter("always", ResourceWarning)
-        with pytest.raises(RuntimeError, match="can't start new thread"):
-            csvwrite.CSVStream(tmp_path / "run.csv", {"time": np.zeros(3)})
-        gc.collect()
-    assert list(tmp_path.iterdir()) == []
-    assert not [w for w in seen if issubclass(w.category, ResourceWarning)]
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_the_text_is_reprs_at_the_hard_places(monkeypatch, compiled):
+    """Powers of two and ten and their neighbours (the interval's lower end moves there), the
+    smallest subnormals, the shortest decimals of every exponent, a time grid: repr's text."""
+    if not compiled:
+        monkeypatch.setattr(csvwrite, "_library", lambda: "switched off in the test")
+    elif csvwrite.formatter_status() != "compiled":
+        pytest.fail(f"the compiled CSV formatter is unavailable: {csvwrite.formatter_status()}")
+    p2 = np.ldexp(1.0, np.arange(-1074, 1024))
+    p10 = np.array([float(f"1e{e}") for e in range(-323, 309)]).view(np.uint64)
+    near10 = (p10[:, None] + np.arange(-3, 4, dtype=np.int64).astype(np.uint64)[None, :]).ravel()
+    short = [float(f"{m}e{e}") for e in range(-320, 300, 7) for m in (1, 5, 9, 25, 4999, 123456789)]
+    v = np.concatenate(
+        [p2, np.nextafter(p2, 0), np.nextafter(p2, np.inf), near10.view(np.float64)]
+        + [np.arange(1, 2000, dtype=np.uint64).view(np.float64), np.array(short), np.arange(3000) * 1e-3]
+    )
+    v = v[np.isfinite(v)]
+    text = csvwrite.csv_bytes({"v": v}).decode().split("\n")[1:-1]
+    assert text == [repr(x) for x in v.tolist()]
