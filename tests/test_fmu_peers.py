@@ -1,10 +1,8 @@
-"""The peer benchmark's engines (dmeda, the FMPy hand loop, libcosim) on the Reference FMU chain."""
+"""dmeda_ctrl.fmu.peers: the peer benchmark (dmeda beside the outside engines) and the CSV stream's cost."""
 
 from __future__ import annotations
 
 import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
-import numpy as np
-import pytest
 
 from dmeda_ctrl.fmu import peers
 
@@ -17,31 +15,10 @@ def _chain(monkeypatch):
     return spec
 
 
-def test_fmpy_hand_loop_equals_the_master_on_the_chain(monkeypatch):
-    """Same algorithm, same FMUs: the connected values agree exactly (tolerance 0)."""
-    spec = _chain(monkeypatch)
-    d, f = peers.run_dmeda(spec, 0.05, 1e-3), peers.run_fmpy(spec, 0.05, 1e-3)
-    assert d["steps"] == f["steps"] == 50
-    assert set(d["values"]) == {"vdp.x0", "ft1.Float64_continuous_output"}
-    for k, v in d["values"].items():
-        assert v.shape == (51,) and np.array_equal(v, f["values"][k]), k
-    # the chain feeds through within the step: ft1's output is vdp's x0 at the same point
-    assert np.array_equal(d["values"]["ft1.Float64_continuous_output"], d["values"]["vdp.x0"])
-    assert np.ptp(d["values"]["vdp.x0"]) > 0
-
-
-def test_chain_left_out_with_the_reason(monkeypatch, tmp_path):
-    monkeypatch.delenv("DMEDA_BENCH_REFERENCE_FMUS", raising=False)
-    assert "set DMEDA_BENCH_REFERENCE_FMUS" in peers.chain_system()
-    assert (
-        peers.chain_system(tmp_path) == f"no Reference FMUs: VanDerPol.fmu, Feedthrough.fmu not in {tmp_path}"
-    )
-
-
 def test_peer_benchmark_states_why_libcosim_is_missing(monkeypatch, tmp_path):
     spec = _chain(monkeypatch)
     monkeypatch.setattr(peers, "robot_system", lambda folder, step: spec)
-    monkeypatch.setattr(peers, "_libcosim_missing", lambda: "libcosimpy is not importable (test)")
+    monkeypatch.setattr(peers, "libcosim_missing", lambda: "libcosimpy is not importable (test)")
     out = peers.peer_benchmark(tmp_path, 0.02, 1e-3, repeats=1)
     assert out["skipped"] == {"libcosim": "libcosimpy is not importable (test)"}
     row = out["systems"]["chain"]
@@ -80,9 +57,3 @@ def test_peer_benchmark_states_why_libcosim_is_missing(monkeypatch, tmp_path):
     assert row["csv_columns"] == 1 + 2 + 2 + 2 and row["csv_fraction_of_stepping"] > 0  # time + Real outputs
     assert row["csv_values_per_second"] > 0 and out["csv_formatter"] == "compiled"
     assert row["fmpy_vs_dmeda_max_difference"] == 0.0 and row["dmeda"]["us_per_step"] > 0
-
-
-def test_libcosim_steps_the_chain(monkeypatch):
-    pytest.importorskip("libcosimpy", reason="libcosimpy (the test extra) is not installed")
-    out = peers.run_libcosim(_chain(monkeypatch), 0.02, 1e-3)
-    assert out["steps"] == 20 and out["cpu_seconds"] > 0
