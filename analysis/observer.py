@@ -40,6 +40,7 @@ import numpy as np
 from dmeda_ctrl.config import ESOGains, default_config
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.limits import check_limit
+from dmeda_ctrl.models.discrete import schur_stable
 from dmeda_ctrl.models.eso import ESODesign, design_eso
 from dmeda_ctrl.options import require_positive
 
@@ -302,7 +303,7 @@ def _analyse_order2(
         ts = require_positive("sample_time", sample_time)
         ad = np.eye(2) + ts * np.array([[-b1, 1.0], [-b2, 0.0]])
         radius = float(np.abs(np.linalg.eigvals(ad)).max())
-        if radius >= 1.0:
+        if not schur_stable(ad):  # the exact verdict: the eigenvalues' moduli round near |z| = 1
             stable = False
             notes.append(f"forward-Euler ESO with T={ts:g} s is unstable (|z|max={radius:.4g})")
     slow = float(np.max(poles.real))

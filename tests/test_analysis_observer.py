@@ -290,6 +290,22 @@ def test_forward_euler_radius_exactly_one_is_unstable():
     assert b.stable and b.discrete_pole_radius < 1.0
 
 
+@pytest.mark.parametrize(
+    ("b1", "b2", "stable"),
+    [
+        (32.0 - 2.0**-24, 255.99999904632566, False),  # eigvals: |z|max 0.9999999963, exactly not inside
+        (32.0 - 2.0**-34, 255.9999999990687, True),  # eigvals: |z|max 1.00000002, exactly inside
+    ],
+)
+def test_the_forward_euler_verdict_is_the_exact_schur_cohn_test(b1, b2, stable):
+    """A near-double pole at z = -1 (T = 0.125: every entry exact): the eigenvalues' moduli round
+    to the wrong side of 1, the verdict follows the exact test (as the sampled loops' does)."""
+    a = analyse_observer(ESOGains(b1, b2), sample_time=0.125, square_wave=SHORT)
+    assert a.stable is stable
+    assert (a.discrete_pole_radius < 1.0) is not stable  # what the old rule would have said
+    assert any("forward-Euler ESO with T=0.125 s is unstable" in n for n in a.notes) is not stable
+
+
 def test_an_order2_linear_design_is_the_closed_form_analysis():
     """Written against a mutation-run survivor of analysis/observer.py."""
     d = design_eso(2, 1.0, bandwidth=12.0)
