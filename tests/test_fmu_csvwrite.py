@@ -1,4 +1,4 @@
-"""dmeda_ctrl.fmu.csvwrite: the exact CSV formatter (its arithmetic proved for every exponent) and CSVStream."""
+"""dmeda_ctrl.fmu.csvwrite: the exact CSV formatter, its arithmetic proved for every exponent of a double."""
 
 from __future__ import annotations
 
@@ -18,22 +18,6 @@ def formatter(request, monkeypatch):
     elif csvwrite.formatter_status() != "compiled":
         pytest.fail(f"the compiled CSV formatter is unavailable: {csvwrite.formatter_status()}")
     return request.param
-
-
-def _table(n: int, seed: int) -> dict[str, np.ndarray]:
-    """Values with hard digits (random bit patterns), -0.0, a strided view and an int32 column."""
-    rng = np.random.default_rng(seed)
-    bits = rng.integers(0, 2**64, size=3 * n, dtype=np.uint64).view(np.float64)
-    v = bits[np.isfinite(bits)][:n]
-    v[::7] = -0.0
-    pair = np.c_[v, -v]
-    return {
-        "time": np.arange(n) * 1e-3,
-        "x": v,
-        "neg": pair[:, 1],  # strided, as a record array's column is
-        "count": np.arange(n, dtype=np.int32) - 5,
-        "y[1]": rng.standard_normal(n),
-    }
 
 
 # --- the compiled formatter's arithmetic (c/csvfmt.c), proved for every exponent of a double ---
@@ -126,14 +110,9 @@ def test_the_scaled_interval_ends_are_never_within_2_to_the_minus_67_of_an_integ
     assert worst < Fraction(1, 2**66)  # the bound is tight: no slack to lose to a table change
 
 
-@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
-def test_the_text_is_reprs_at_the_hard_places(monkeypatch, compiled):
+def test_the_text_is_reprs_at_the_hard_places(formatter):
     """Powers of two and ten and their neighbours (the interval's lower end moves there), the
     smallest subnormals, the shortest decimals of every exponent, a time grid: repr's text."""
-    if not compiled:
-        monkeypatch.setattr(csvwrite, "_library", lambda: "switched off in the test")
-    elif csvwrite.formatter_status() != "compiled":
-        pytest.fail(f"the compiled CSV formatter is unavailable: {csvwrite.formatter_status()}")
     p2 = np.ldexp(1.0, np.arange(-1074, 1024))
     p10 = np.array([float(f"1e{e}") for e in range(-323, 309)]).view(np.uint64)
     near10 = (p10[:, None] + np.arange(-3, 4, dtype=np.int64).astype(np.uint64)[None, :]).ravel()

@@ -1,33 +1,19 @@
 """The master's per-step cost beside a hand-written FMPy loop and libcosim, on the same systems.
 
-The systems and the outside engines are in :mod:`.peer_engines` (re-exported here).
-
-Systems (FMI 2.0 Co-Simulation FMUs only, so every engine runs the same binaries):
-
-- ``robot``: the toolbox's plant FMU and DME-DA controller FMU (both exported with the
-  communication step as their fixed step), start y = −2 m, v = 0.5 m/s, ω = 0.25 rad/s;
-- ``chain``: VanDerPol → Feedthrough → Feedthrough of the Modelica Reference FMUs (built
-  FMI 2 FMUs in the folder *reference_fmus* or ``$DMEDA_BENCH_REFERENCE_FMUS``; without
-  them the case is left out with the reason).
-
-Engines:
-
-- ``dmeda``: :class:`~dmeda_ctrl.fmu.system.System` (Jacobi, direct feedthrough resolved
-  within the step, the default recording);
-- ``fmpy_loop``: the same algorithm written by hand over FMPy's ``FMU2Slave`` low-level
-  calls: per FMU and step one ``fmi2SetReal`` of its connected inputs, one ``fmi2GetReal``
-  of the outputs the master reads (connected + Real), one ``fmi2DoStep``; ctypes arrays
-  prepared once; the connected values are cross-checked against ``dmeda``;
-- ``libcosim``: DNV's libcosim through ``libcosimpy`` (its fixed-step algorithm, worker
-  threads on, no observer) when importable, else left out with the reason.
+The systems (the robot's plant + controller FMUs, the Reference FMUs' VanDerPol chain) and the
+outside engines (a hand-written FMPy loop, libcosim) are in :mod:`.peer_engines`
+(re-exported here); the toolbox's engine is :func:`run_dmeda`:
+:class:`~dmeda_ctrl.fmu.system.System` (Jacobi, direct feedthrough resolved within the step,
+the default recording), its connected values cross-checked against the FMPy loop's.
 
 Times are CPU seconds of the stepping loop (``time.process_time``, all threads), best of
 *repeats* interleaved rounds; wall-clock µs/step beside.
 
 The result CSV: its CPU time when written after the run, and what writing it while stepping
-(a writer thread, :meth:`System.run` with ``csv=``) adds to the run's wall and CPU time,
-medians of pairs with and without it interleaved with the rounds (:func:`stream_cost`),
-beside the machine's load average.
+(the compiled writer thread, :meth:`System.run` with ``csv=``) adds to the stepping's wall
+time, medians of pairs with and without it interleaved with the rounds (:func:`stream_cost`),
+beside the machine's load average and two controls (:func:`thread_control`,
+:func:`sibling_slowdown`).
 """
 
 from __future__ import annotations
