@@ -221,6 +221,8 @@ def _errors_name_target(tmp: Path, target: Path) -> Iterator[None]:
 
 def _make_parents(folder: Path) -> list[Path]:
     """Create *folder* and its missing ancestors; return those created, deepest first."""
+    if folder.is_dir():  # the usual case: one stat, not one per ancestor and a failing mkdir
+        return []
     missing = [p for p in [folder, *folder.parents] if not os.path.lexists(p)]
     folder.mkdir(parents=True, exist_ok=True)
     return missing
