@@ -230,3 +230,20 @@ def test_a_failed_write_of_the_writer_reaches_the_producer_and_leaves_nothing(tm
             time.sleep(1e-3)
     stream.abort()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_rows_said_ready_after_close_or_abort_are_refused(tmp_path, writer):
+    """The writer is gone (the compiled one's handle freed): a ValueError, not a crash."""
+    full = {k: v.astype(np.float64) for k, v in _table(50, seed=11).items()}  # direct: the C writer
+    stream = csvstream.CSVStream(tmp_path / "r.csv", full)
+    assert stream._direct
+    stream.rows_ready(10)
+    stream.close(20)
+    with pytest.raises(ValueError, match="the CSV stream is closed"):
+        stream.rows_ready(30)
+    aborted = csvstream.CSVStream(tmp_path / "s.csv", full)
+    aborted.abort()
+    with pytest.raises(ValueError, match="the CSV stream is closed"):
+        aborted.rows_ready(5)
+    assert list(tmp_path.iterdir()) == [tmp_path / "r.csv"]
+    assert (tmp_path / "r.csv").read_bytes() == csvwrite.csv_bytes({k: v[:20] for k, v in full.items()})

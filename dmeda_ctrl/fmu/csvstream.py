@@ -166,7 +166,11 @@ class CSVStream:
         ------
         DivergenceError, OSError
             What stopped the writer (a non-finite value, a failed write).
+        ValueError
+            The stream is closed or aborted (its writer is gone).
         """
+        if self._closed:
+            raise ValueError("the CSV stream is closed")
         rows = min(int(rows), self._n)
         if rows > self._ready:
             self._ready = rows
