@@ -247,3 +247,33 @@ def test_rows_said_ready_after_close_or_abort_are_refused(tmp_path, writer):
         aborted.rows_ready(5)
     assert list(tmp_path.iterdir()) == [tmp_path / "r.csv"]
     assert (tmp_path / "r.csv").read_bytes() == csvwrite.csv_bytes({k: v[:20] for k, v in full.items()})
+
+
+def test_a_failed_write_at_close_removes_the_file_and_frees_the_writer_once(tmp_path, monkeypatch):
+    """The closing thread's own write fails (after the writer's): an OSError, no file, and the
+    compiled writer's handle freed once although the stream counts as closed (no abort follows)."""
+    lib = csvwrite._library()
+    if isinstance(lib, str):
+        pytest.fail(f"the compiled CSV formatter is unavailable: {lib}")
+    real_free, freed = lib.dmeda_csv_stream_free, []
+
+    def counted_free(handle):
+        freed.append(handle)
+        real_free(handle)
+
+    def failing_write_all(fd, data):  # the header (the constructor's) goes through, the rest not
+        if os.fstat(fd).st_size:
+            raise OSError(28, "No space left on device")
+        return real_write_all(fd, data)
+
+    real_write_all = csvstream._write_all
+    monkeypatch.setattr(lib, "dmeda_csv_stream_free", counted_free)
+    monkeypatch.setattr(csvstream, "_write_all", failing_write_all)
+    columns = {f"c{j}": np.arange(1000.0) + j for j in range(64)}  # 256 rows are split at close
+    with (
+        pytest.raises(OSError, match="No space left on device"),
+        csvstream.CSVStream(tmp_path / "r.csv", columns) as stream,
+    ):
+        assert stream._writer.facts()["writer"] == "compiled"
+        stream.close(1000)
+    assert len(freed) == 1 and list(tmp_path.iterdir()) == []

@@ -223,6 +223,7 @@ class CSVStream:
         except BaseException as exc:
             with contextlib.suppress(OSError):
                 os.close(self._fd)
+            self._writer.release()  # closed: no abort() follows to free it
             self._target.__exit__(type(exc), exc, exc.__traceback__)
             raise
         self._target.__exit__(None, None, None)
