@@ -277,3 +277,17 @@ def test_a_failed_write_at_close_removes_the_file_and_frees_the_writer_once(tmp_
         assert stream._writer.facts()["writer"] == "compiled"
         stream.close(1000)
     assert len(freed) == 1 and list(tmp_path.iterdir()) == []
+
+
+def test_close_names_the_first_non_finite_row_when_the_rest_has_one_too(tmp_path, writer):
+    """A NaN in the writer's half (its last block) and one in the closing thread's half: the
+    error names the first, as csv_bytes does, although the closing thread finds the later first."""
+    n = 20000
+    columns = {"time": np.arange(n) * 1e-3, "x": np.zeros(n)}  # close splits 10000 + 10000
+    columns["x"][[9999, 10000]] = np.nan
+    with pytest.raises(DivergenceError, match=r"of x at t = 9\.999 s \(row 10000\)") as first:
+        csvwrite.csv_bytes(columns)
+    stream = csvstream.CSVStream(tmp_path / "r.csv", columns)
+    with pytest.raises(DivergenceError, match=r"of x at t = 9\.999 s \(row 10000\)") as streamed:
+        stream.close(n)
+    assert streamed.value.t == first.value.t and list(tmp_path.iterdir()) == []

@@ -190,7 +190,8 @@ class CSVStream:
         Raises
         ------
         DivergenceError, OSError
-            What stopped the writer or the rest; the temporary is removed.
+            What stopped the writer or the rest (the first non-finite row is named); the
+            temporary is removed.
         ValueError
             *rows* outside the ready rows and the columns' length.
         """
@@ -202,9 +203,15 @@ class CSVStream:
         began, rows = time.perf_counter(), int(rows)
         try:  # the writer takes the first half of what is left, this thread the rest
             mid = self._writer.split(rows)
-            tail = self._text(mid, rows, self._tail_blocks)
+            late: DivergenceError | None = None
+            try:
+                tail = self._text(mid, rows, self._tail_blocks)
+            except DivergenceError as exc:  # an earlier row may be non-finite too: the first is named
+                late, tail = exc, []
             front_start = self._writer.stop()  # what it has not taken of its half: formatted here too
             front = self._text(front_start, mid, self._front_blocks)
+            if late is not None:
+                raise late
         except BaseException as exc:
             self.abort()
             error = self._writer.error()
