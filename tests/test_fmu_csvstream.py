@@ -291,3 +291,21 @@ def test_close_names_the_first_non_finite_row_when_the_rest_has_one_too(tmp_path
     with pytest.raises(DivergenceError, match=r"of x at t = 9\.999 s \(row 10000\)") as streamed:
         stream.close(n)
     assert streamed.value.t == first.value.t and list(tmp_path.iterdir()) == []
+
+
+def test_a_stream_to_a_staged_output_written_before_holds_only_its_own_rows(tmp_path, writer):
+    """A declared output's temporary is the same file at each write: a stream after an aborted
+    longer one (a retried run) leaves nothing of it."""
+    from dmeda_ctrl.io import OutputFiles
+
+    path, full = tmp_path / "r.csv", _table(400, seed=12)
+    with OutputFiles({"--csv": path}):
+        first = csvstream.CSVStream(path, full)
+        first.rows_ready(400)
+        deadline = time.monotonic() + 30
+        while os.fstat(first._fd).st_size < 4000 and time.monotonic() < deadline:
+            time.sleep(1e-3)  # the writer has written rows into the staged temporary
+        first.abort()  # a diverged first attempt
+        _filled_in_chunks(path, full, 50, 30)
+    assert path.read_bytes() == csvwrite.csv_bytes({k: v[:30] for k, v in full.items()})
+    assert list(tmp_path.iterdir()) == [path]

@@ -177,6 +177,28 @@ def test_a_non_finite_value_writes_no_file(tmp_path, suffix):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("suffix", [".csv", ".npz", ".mat"])
+def test_a_staged_output_written_again_holds_only_the_last_write(tmp_path, suffix):
+    """A declared output's temporary is the same file at each write: a shorter second write
+    leaves nothing of the first (a stale tail: extra CSV rows, a corrupt zip)."""
+    from scipy.io import loadmat
+
+    from dmeda_ctrl.fmu.results import write_columns
+    from dmeda_ctrl.io import OutputFiles
+
+    path = tmp_path / f"r{suffix}"
+    short = {"time": np.arange(3) * 0.5, "y": np.array([1.0, -0.0, 2.5])}
+    with OutputFiles({"--csv": path}):
+        write_columns(path, {"time": np.arange(500) * 0.1, "y": np.ones(500)})
+        write_columns(path, short)
+    if suffix == ".csv":
+        assert path.read_bytes() == b"time,y\n0.0,1.0\n0.5,-0.0\n1.0,2.5\n"
+    else:
+        back = np.load(path) if suffix == ".npz" else loadmat(path)
+        assert [back[k].ravel().tobytes() for k in short] == [v.tobytes() for v in short.values()]
+    assert list(tmp_path.iterdir()) == [path]
+
+
 def test_mat_file_reads_back_bit_for_bit(tmp_path):
     from scipy.io import loadmat
 

@@ -27,7 +27,7 @@ from dmeda_ctrl.errors import DivergenceError
 from dmeda_ctrl.io import atomic_path
 
 from . import csvwrite
-from .csvwrite import CHUNK_BYTES, _Blocks, _prepared, _quoted_name, _refuse_nonfinite
+from .csvwrite import CHUNK_BYTES, _Blocks, _emptied, _prepared, _quoted_name, _refuse_nonfinite
 
 __all__ = ["CSVStream", "WRITER_BLOCK_BYTES"]
 
@@ -130,9 +130,8 @@ class CSVStream:
         tmp = self._target.__enter__()
         self._fd = -1
         try:
-            # the temporary is new and empty: not truncated (ext4 writes a file truncated on open
-            # out when it is closed, about 0.1 ms a megabyte: auto_da_alloc)
-            self._fd = os.open(tmp, os.O_WRONLY)
+            self._fd = os.open(tmp, os.O_WRONLY)  # a new, empty temporary is not truncated
+            _emptied(self._fd)
             header = (",".join(_quoted_name(k) for k in self.names) + "\n").encode()
             self.stats["bytes"] = _write_all(self._fd, header)
             lib = csvwrite._library()

@@ -22,7 +22,7 @@ import numpy as np
 from dmeda_ctrl.errors import DivergenceError, FMUInputError, SimulationError
 from dmeda_ctrl.io import atomic_path
 
-from .csvwrite import csv_bytes, csv_chunks
+from .csvwrite import _emptied, csv_bytes, csv_chunks
 from .values import flat_columns
 
 __all__ = [
@@ -247,9 +247,9 @@ def write_columns(path: str | os.PathLike[str], columns: Mapping[str, Any]) -> N
     """
     fmt = result_format(path)
     if fmt == "csv":
-        # "r+b": the new, empty temporary is not truncated (ext4 writes a file truncated on open
-        # out when it is closed, about 0.1 ms a megabyte: auto_da_alloc)
+        # "r+b": a new, empty temporary is not truncated (csvwrite._emptied)
         with atomic_path(path) as tmp, open(tmp, "r+b") as fh:
+            _emptied(fh.fileno())
             for piece in csv_chunks(columns):  # a non-finite value raises: the temporary goes
                 fh.write(piece)
         return
@@ -258,6 +258,7 @@ def write_columns(path: str | os.PathLike[str], columns: Mapping[str, Any]) -> N
     if fmt == "mat":
         arrays = _mat_variables(arrays)
     with atomic_path(path) as tmp, open(tmp, "r+b") as fh:  # not truncated, as above
+        _emptied(fh.fileno())
         if fmt == "npz":
             np.savez(fh, **arrays)
         else:
