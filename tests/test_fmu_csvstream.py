@@ -309,3 +309,44 @@ def test_a_stream_to_a_staged_output_written_before_holds_only_its_own_rows(tmp_
         _filled_in_chunks(path, full, 50, 30)
     assert path.read_bytes() == csvwrite.csv_bytes({k: v[:30] for k, v in full.items()})
     assert list(tmp_path.iterdir()) == [path]
+
+
+def test_a_failed_rename_or_close_at_close_frees_the_writer_and_closes_the_file_once(tmp_path, monkeypatch):
+    """The rename into place fails (the compiled writer's handle is still freed, once), or the
+    file's close does (an NFS write-back error: the descriptor is not closed a second time, which
+    could close another thread's file of the same number); either way no file is left."""
+    import dmeda_ctrl.io.files as files
+
+    lib = csvwrite._library()
+    if isinstance(lib, str):
+        pytest.fail(f"the compiled CSV formatter is unavailable: {lib}")
+    real_free, freed = lib.dmeda_csv_stream_free, []
+
+    def counted_free(handle):
+        freed.append(handle)
+        real_free(handle)
+
+    def refused(tmp, target):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(lib, "dmeda_csv_stream_free", counted_free)
+    columns = {"time": np.arange(100.0), "x": np.zeros(100)}
+    with monkeypatch.context() as m:
+        m.setattr(files, "_replace", refused)
+        with pytest.raises(PermissionError), csvstream.CSVStream(tmp_path / "r.csv", columns) as stream:
+            stream.close(100)
+    assert len(freed) == 1 and list(tmp_path.iterdir()) == []
+    real_close, closed = os.close, []
+
+    def failing_close(fd):
+        closed.append(fd)
+        real_close(fd)
+        if len(closed) == 1:
+            raise OSError(5, "Input/output error")
+
+    stream = csvstream.CSVStream(tmp_path / "s.csv", columns)
+    stream.rows_ready(50)
+    monkeypatch.setattr(csvstream.os, "close", failing_close)
+    with pytest.raises(OSError, match="Input/output error"):
+        stream.close(100)
+    assert len(closed) == 1 and len(freed) == 2 and list(tmp_path.iterdir()) == []

@@ -221,20 +221,23 @@ class CSVStream:
         if error is not None:
             self.abort()
             raise error
-        self._closed = True
+        self._closed = True  # no abort() follows: the writer is freed here, whatever fails next
+        self.stats.update(self._writer.facts())
+        self._writer.release()
+        fd, self._fd = self._fd, -1
         try:
-            for piece in front + tail:
-                self.stats["bytes"] += _write_all(self._fd, piece)
-            os.close(self._fd)
+            try:
+                for piece in front + tail:
+                    self.stats["bytes"] += _write_all(fd, piece)
+            except BaseException:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+                raise
+            os.close(fd)  # once: the descriptor is gone even when this fails
         except BaseException as exc:
-            with contextlib.suppress(OSError):
-                os.close(self._fd)
-            self._writer.release()  # closed: no abort() follows to free it
             self._target.__exit__(type(exc), exc, exc.__traceback__)
             raise
         self._target.__exit__(None, None, None)
-        self.stats.update(self._writer.facts())
-        self._writer.release()
         self.stats["bytes"] += self.stats.pop("writer_bytes")
         self.stats.update(rows=rows, tail_rows=rows - mid + max(0, mid - front_start))
         self.stats["close_wait_seconds"] = time.perf_counter() - began
