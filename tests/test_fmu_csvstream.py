@@ -350,3 +350,17 @@ def test_a_failed_rename_or_close_at_close_frees_the_writer_and_closes_the_file_
     with pytest.raises(OSError, match="Input/output error"):
         stream.close(100)
     assert len(closed) == 1 and len(freed) == 2 and list(tmp_path.iterdir()) == []
+
+
+def test_an_abort_whose_file_close_fails_still_removes_the_temporary(tmp_path, monkeypatch, writer):
+    real_close = os.close
+
+    def failing_close(fd):
+        real_close(fd)
+        raise OSError(5, "Input/output error")
+
+    stream = csvstream.CSVStream(tmp_path / "r.csv", _table(100, seed=13))
+    stream.rows_ready(100)
+    monkeypatch.setattr(csvstream.os, "close", failing_close)
+    stream.abort()  # called from cleanup paths: it raises nothing of the abandoned file
+    assert list(tmp_path.iterdir()) == []

@@ -249,7 +249,8 @@ class CSVStream:
         if self._closed:
             return
         self._closed = True
-        os.close(self._fd)
+        with contextlib.suppress(OSError):  # the table goes anyway: its close's error must not keep it
+            os.close(self._fd)
         stop = _Aborted("the CSV stream was abandoned")
         with contextlib.suppress(_Aborted):
             self._target.__exit__(_Aborted, stop, None)
