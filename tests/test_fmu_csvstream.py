@@ -364,3 +364,20 @@ def test_an_abort_whose_file_close_fails_still_removes_the_temporary(tmp_path, m
     monkeypatch.setattr(csvstream.os, "close", failing_close)
     stream.abort()  # called from cleanup paths: it raises nothing of the abandoned file
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("ready", [0, 137, 1000])
+def test_close_splits_a_long_rest_with_the_writer_and_gives_the_same_bytes(tmp_path, writer, ready):
+    """64 columns: close shares more than 256 rows left (the writer's half, the closing thread's
+    half and what the writer had not begun of its own); the text is csv_bytes' all the same."""
+    rng = np.random.default_rng(ready)
+    bits = rng.integers(0, 2**64, size=(1200, 64), dtype=np.uint64).view(np.float64)
+    columns = {"time": np.arange(1000) * 1e-3}
+    columns.update({f"c{j}": bits[:, j][np.isfinite(bits[:, j])][:1000] for j in range(63)})
+    columns["c7"][::3] = -0.0
+    stream = csvstream.CSVStream(tmp_path / "r.csv", columns)
+    stream.rows_ready(ready)
+    stream.close(1000)
+    assert (tmp_path / "r.csv").read_bytes() == csvwrite.csv_bytes(columns)
+    assert stream.stats["writer"] == ("compiled" if writer == "compiled" else "python")
+    assert stream.stats["rows"] == 1000 and stream.stats["bytes"] == (tmp_path / "r.csv").stat().st_size
