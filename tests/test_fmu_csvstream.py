@@ -381,3 +381,21 @@ def test_close_splits_a_long_rest_with_the_writer_and_gives_the_same_bytes(tmp_p
     assert (tmp_path / "r.csv").read_bytes() == csvwrite.csv_bytes(columns)
     assert stream.stats["writer"] == ("compiled" if writer == "compiled" else "python")
     assert stream.stats["rows"] == 1000 and stream.stats["bytes"] == (tmp_path / "r.csv").stat().st_size
+
+
+def test_a_stream_dropped_unclosed_stops_its_writer_and_leaves_nothing(tmp_path, writer):
+    """No close, no abort, no with: collected, it aborts (its writer reads the columns it holds)."""
+    import gc
+
+    full = _table(3000, seed=12)
+    stream = csvstream.CSVStream(tmp_path / "r.csv", full, chunk_bytes=2000)
+    stream.rows_ready(3000)
+    del stream
+    gc.collect()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_write_that_takes_no_bytes_is_an_error_not_a_loop(monkeypatch):
+    monkeypatch.setattr(csvstream.os, "write", lambda fd, data: 0)
+    with pytest.raises(OSError, match="the file took no bytes"):
+        csvstream._write_all(1, b"abc")

@@ -15,9 +15,11 @@ from __future__ import annotations
 import _thread
 import contextlib
 import ctypes
+import errno
 import os
 import threading
 import time
+import weakref
 from collections.abc import Iterator, Mapping
 from typing import Any
 
@@ -56,7 +58,10 @@ def _min_split(stream: CSVStream) -> int:
 def _write_all(fd: int, data: Any) -> int:
     view, done = memoryview(data).cast("B"), 0
     while done < len(view):
-        done += os.write(fd, view[done:])
+        wrote = os.write(fd, view[done:])
+        if wrote <= 0:  # no progress: an error, not a loop without end
+            raise OSError(errno.EIO, "writing the CSV: the file took no bytes")
+        done += wrote
     return done
 
 
@@ -152,6 +157,12 @@ class CSVStream:
     def __exit__(self, *exc: object) -> None:
         if not self._closed:
             self.abort()
+
+    def __del__(self) -> None:
+        # a stream dropped unclosed: its writer must stop before the columns it reads can go
+        if not getattr(self, "_closed", True):
+            with contextlib.suppress(Exception):
+                self.abort()
 
     def rows_ready(self, rows: int) -> None:
         """Rows ``0 .. rows-1`` are final: the writer may format them.
@@ -340,7 +351,9 @@ class _PythonWriter:
     """A Python writer thread around the formatter (non-numeric columns, or no compiled library)."""
 
     def __init__(self, stream: CSVStream, blocks: _Blocks) -> None:
-        self._stream, self._blocks = stream, blocks
+        # a weak reference: the thread must not keep a dropped stream alive (its __del__ aborts)
+        self._stream, self._blocks = weakref.ref(stream), blocks
+        self._min_split = _min_split(stream)
         self._cond = threading.Condition()
         # rows [0, _taken) are the writer's (written, or its current block while _busy); it
         # takes none at or beyond _limit (close() formats those)
@@ -366,7 +379,7 @@ class _PythonWriter:
         """Leave the writer the first half of rows ``_taken:rows`` (all final); the middle row."""
         with self._cond:
             start = self._taken
-            mid = start + (rows - start) // 2 if rows - start >= _min_split(self._stream) else start
+            mid = start + (rows - start) // 2 if rows - start >= self._min_split else start
             self._ready, self._limit = max(self._ready, mid), mid
             self._cond.notify_all()
             return mid
@@ -390,7 +403,6 @@ class _PythonWriter:
         return None
 
     def _work(self) -> None:
-        stream = self._stream
         while True:
             with self._cond:
                 while not self._stop and min(self._ready, self._limit) <= self._taken:
@@ -400,13 +412,17 @@ class _PythonWriter:
                 r0 = self._taken
                 r1 = min(self._ready, self._limit, r0 + self._blocks.per_block)
                 self._taken, self._busy = r1, True
-            cpu = time.thread_time()
+            cpu, stream = time.thread_time(), self._stream()
             try:
+                if stream is None:  # dropped while this block was taken: nobody reads on
+                    return
                 for piece in stream._pieces(r0, r1, self._blocks):
                     self._facts["writer_bytes"] += _write_all(stream._fd, piece)
                 self._facts["batches"] += 1
             except BaseException as exc:  # noqa: BLE001 - handed to the producer (rows_ready/close)
                 self._error = exc
+            finally:
+                del stream
             with self._cond:
                 self._facts["writer_cpu_seconds"] += time.thread_time() - cpu
                 self._busy = False

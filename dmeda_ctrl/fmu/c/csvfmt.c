@@ -276,6 +276,7 @@ static int write_all(int fd, const char *p, long n) {
             if (errno == EINTR) continue;
             return errno ? errno : EIO;
         }
+        if (w == 0) return EIO; /* no progress: an error, not a loop without end */
         p += w;
         n -= (long)w;
     }
