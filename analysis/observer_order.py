@@ -20,6 +20,7 @@ import numpy as np
 import scipy.linalg
 
 from dmeda_ctrl.config import ESOGains
+from dmeda_ctrl.models.discrete import schur_stable
 from dmeda_ctrl.models.eso import ESODesign
 from dmeda_ctrl.options import require_positive
 
@@ -196,8 +197,9 @@ def analyse_design(
     radius = None
     if sample_time is not None:
         ts = require_positive("sample_time", sample_time)
-        radius = float(np.abs(np.linalg.eigvals(np.eye(n) + ts * design.matrices()[0])).max())
-        if radius >= 1.0:
+        ad = np.eye(n) + ts * design.matrices()[0]
+        radius = float(np.abs(np.linalg.eigvals(ad)).max())
+        if not schur_stable(ad):  # the exact verdict: the eigenvalues' moduli round near |z| = 1
             stable = False
             notes.append(f"forward-Euler ESO with T={ts:g} s is unstable (|z|max={radius:.4g})")
     slow = float(np.max(poles.real))

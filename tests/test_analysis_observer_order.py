@@ -46,3 +46,28 @@ def test_observer_study_accepts_designs():
     sweep = observer_sweep([5.0, 10.0], design=d3)
     assert [x.order for x in sweep.analyses] == [3, 3]
     assert sweep.column("disturbance_bandwidth_rad_s")[1] > sweep.column("disturbance_bandwidth_rad_s")[0]
+
+
+_W21 = 16.0 - 2.0**-21  # (s + w)^2 (s + 12) has every coefficient exact in binary
+
+
+@pytest.mark.parametrize(
+    ("beta", "stable"),
+    [
+        # (s+16)^2 (s+10): a double pole at z = -1 exactly; eigvals |z|max 0.9999999999999998
+        ((42.0, 576.0, 2560.0), False),
+        # (s+w)^2 (s+12): the double pole at z = -1 + 2^-24; eigvals |z|max 1.00000007
+        ((2 * _W21 + 12.0, _W21**2 + 24.0 * _W21, 12.0 * _W21**2), True),
+    ],
+)
+def test_the_order3_forward_euler_verdict_is_the_exact_schur_cohn_test(beta, stable):
+    """Order 3 at T = 0.125 (every entry of I + T A exact): a double pole at or just inside
+    z = -1, whose eigenvalues' moduli round to the wrong side of 1; the verdict follows the exact
+    test (as the order-2 analysis and the sampled loops' do)."""
+    from dmeda_ctrl.analysis.square_wave import SquareWaveSpec
+
+    short = SquareWaveSpec(amplitude=2.0, period=4.0, duration=8.0, edge_window=0.5, dt=0.01)
+    a = analyse_design(design_eso(3, 1.0, beta=beta), sample_time=0.125, square_wave=short)
+    assert a.stable is stable
+    assert (a.discrete_pole_radius < 1.0) is not stable  # what the old rule (|z|max >= 1) said
+    assert any("forward-Euler ESO with T=0.125 s is unstable" in n for n in a.notes) is not stable
