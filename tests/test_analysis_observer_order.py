@@ -68,6 +68,6 @@ def test_the_order3_forward_euler_verdict_is_the_exact_schur_cohn_test(beta, sta
 
     short = SquareWaveSpec(amplitude=2.0, period=4.0, duration=8.0, edge_window=0.5, dt=0.01)
     a = analyse_design(design_eso(3, 1.0, beta=beta), sample_time=0.125, square_wave=short)
-    assert a.stable is stable
-    assert (a.discrete_pole_radius < 1.0) is not stable  # what the old rule (|z|max >= 1) said
+    assert a.stable is stable  # the old rule |z|max >= 1 said the opposite (LAPACK's moduli above)
+    assert 1.0 - 1e-6 < a.discrete_pole_radius < 1.0 + 1e-6  # still reported
     assert any("forward-Euler ESO with T=0.125 s is unstable" in n for n in a.notes) is not stable
