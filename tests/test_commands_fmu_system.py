@@ -84,6 +84,7 @@ def test_unknown_formats_and_misplaced_options_exit_2_before_running(cli, tmp_pa
             "unknown figure format '.pdf'; the suffix chooses it: .png, .svg",
         ),
         ([str(tmp_path / "robot.fmu"), "--plot", str(tmp_path / "p.png")], "--plot applies to --system"),
+        ([str(tmp_path / "robot.fmu"), "--export-ssp-flat"], "--export-ssp-flat applies to --system"),
         (
             ["--system", toml, "--out", str(tmp_path / "o"), "--csv", str(tmp_path / "o" / "r.csv")],
             "is inside --out",

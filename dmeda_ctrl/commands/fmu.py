@@ -433,8 +433,9 @@ def _cosim(args: argparse.Namespace, config: Any) -> int:
     check_period_args(args)
     if args.record:
         raise FMUInputError("--record applies to --system (the plant mode records the robot's states)")
-    if args.export_ssp or args.export_ssp_flat:
-        raise FMUInputError("--export-ssp applies to --system (a system of FMUs)")
+    for flag in ("export_ssp", "export_ssp_flat"):  # the option given, named
+        if getattr(args, flag):
+            raise FMUInputError(f"--{flag.replace('_', '-')} applies to --system (a system of FMUs)")
     for flag in ("plot", "out", "force"):
         if getattr(args, flag):
             raise FMUInputError(f"--{flag} applies to --system (dmeda fmu cosim --system FILE)")
