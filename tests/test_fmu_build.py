@@ -628,3 +628,28 @@ def test_helper_cache_switched_off_compiles_into_a_temporary_folder(monkeypatch,
     assert _compilations(log) == 2 and not cache_root.exists()
     for folder in folders:  # removed at exit (atexit); here by hand
         shutil.rmtree(folder)
+
+
+def _fake_compiler(tmp_path: Path, name: str, body: str) -> str:
+    """A compiler script that answers --version and runs *body* for a compilation."""
+    script = tmp_path / name
+    script.write_text(
+        f'#!/bin/sh\ncase " $* " in *" --version "*) echo "{name} 1.0"; exit 0;; esac\n{body}\n'
+    )
+    script.chmod(0o755)
+    return str(script)
+
+
+def test_helper_cache_a_failing_compiler_s_reason_is_one_line(tmp_path, cache_root):
+    """The reason the callers' Python fallback logs is one line: with no line naming an error the
+    first line printed (it was all of stderr, newlines included), and a compiler that printed
+    nothing (killed) says so with its exit status (it was an empty reason)."""
+    noisy = _fake_compiler(
+        tmp_path, "noisycc", "echo 'cc1: fatal: out of memory' >&2\necho 'more' >&2\nexit 1"
+    )
+    said = helper_cache.load_helper(noisy, "cloop.c", "the loop")
+    assert said == "compiling the loop failed: cc1: fatal: out of memory"
+    killed = _fake_compiler(tmp_path, "killedcc", "kill -9 $$")
+    said = helper_cache.load_helper(killed, "cloop.c", "the loop")
+    assert said == "compiling the loop failed: it printed nothing (exit -9)"
+    assert _entries(cache_root / helper_cache.CACHE_KIND) == []

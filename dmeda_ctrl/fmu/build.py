@@ -36,6 +36,7 @@ from .description import (
     interface_name,
     model_description_xml,
 )
+from .helper_cache import first_error as _first_error
 from .helper_cache import load_helper
 from .spec import ModelSpec
 
@@ -434,18 +435,6 @@ def helper_library(source: str, what: str, headers: Mapping[str, str] | None = N
     except Exception as exc:  # noqa: BLE001 - any missing compiler: the caller's Python fallback runs
         return f"no C compiler ({exc})"
     return load_helper(cc, source, what, headers)
-
-
-def _first_error(stderr: str) -> str:
-    """The compiler's first error line; for a failed link, the linker's own message before
-    collect2's summary ("ld returned 1 exit status" says nothing of the cause)."""
-    lines = [ln.strip() for ln in stderr.splitlines() if ln.strip()]
-    for k, line in enumerate(lines):
-        if "error" in line:
-            if line.startswith("collect2:") and k > 0:
-                return f"{lines[k - 1]} ({line})"
-            return line
-    return stderr.strip()[:300]
 
 
 def _check_step(fixed_step: Any) -> float:

@@ -53,6 +53,7 @@ __all__ = [
     "cache_enabled",
     "compiler_identity",
     "entry_name",
+    "first_error",
     "load_helper",
 ]
 
@@ -148,10 +149,35 @@ def _compile(
     except (OSError, subprocess.TimeoutExpired) as exc:
         return f"the C compiler could not be run ({exc})"
     if proc.returncode != 0:
-        said = proc.stderr.replace(f"{folder}{os.sep}", "").strip()  # the headers by name alone
-        first = next((line for line in said.splitlines() if "error" in line), said)
+        said = f"{proc.stderr}\n{proc.stdout}".replace(f"{folder}{os.sep}", "")  # headers by name alone
+        first = first_error(said) or f"it printed nothing (exit {proc.returncode})"
         return f"compiling {what} failed: {first[:200]}"
     return None
+
+
+def first_error(said: str) -> str:
+    """The compiler's first error line, on one line ('' when it printed nothing).
+
+    For a failed link, the linker's own message before collect2's summary ("ld returned 1 exit
+    status" says nothing of the cause); with no line naming an error, the first line printed (cut at 300 characters).
+
+    Parameters
+    ----------
+    said : str
+        What the compiler printed (standard error, then output).
+
+    Returns
+    -------
+    str
+        One line, stripped.
+    """
+    lines = [ln.strip() for ln in said.splitlines() if ln.strip()]
+    for k, line in enumerate(lines):
+        if "error" in line:
+            if line.startswith("collect2:") and k > 0:
+                return f"{lines[k - 1]} ({line})"
+            return line
+    return lines[0][:300] if lines else ""
 
 
 def _temporary(cc: str, source: str, what: str, headers: Mapping[str, str]) -> Any:
