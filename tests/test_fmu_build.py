@@ -653,3 +653,29 @@ def test_helper_cache_a_failing_compiler_s_reason_is_one_line(tmp_path, cache_ro
     said = helper_cache.load_helper(killed, "cloop.c", "the loop")
     assert said == "compiling the loop failed: it printed nothing (exit -9)"
     assert _entries(cache_root / helper_cache.CACHE_KIND) == []
+
+
+def test_helper_cache_a_full_temporary_folder_is_a_reason_not_a_crash(monkeypatch, tmp_path, cache_root):
+    """No cache and no room in the temp folder: the reason is returned for the caller's Python
+    fallback (the OSError escaped helper_library: the co-simulation crashed instead of stepping
+    in Python)."""
+    monkeypatch.setenv(helper_cache.SWITCH, "0")
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(helper_cache.tempfile, "mkdtemp", full)
+    said = build.helper_library("cloop.c", "the loop")
+    assert said == "compiling the loop failed: no temporary folder ([Errno 28] No space left on device)"
+    monkeypatch.undo()
+    monkeypatch.setenv(helper_cache.SWITCH, "0")
+    real_write = Path.write_text
+
+    def refuse(self, *args, **kwargs):
+        if self.name == "extra.h":
+            raise OSError(28, "No space left on device")
+        return real_write(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", refuse)
+    said = build.helper_library("cloop.c", "the loop", {"extra.h": "/* x */\n"})
+    assert said == "compiling the loop failed: [Errno 28] No space left on device"

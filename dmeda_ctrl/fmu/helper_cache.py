@@ -182,10 +182,16 @@ def first_error(said: str) -> str:
 
 def _temporary(cc: str, source: str, what: str, headers: Mapping[str, str]) -> Any:
     """Compile into a temporary folder removed at exit (no cache), load; the library or why not."""
-    folder = Path(tempfile.mkdtemp(prefix=f"dmeda_{Path(source).stem}_"))
+    try:
+        folder = Path(tempfile.mkdtemp(prefix=f"dmeda_{Path(source).stem}_"))
+    except OSError as exc:  # a full or unwritable temp folder: the caller's Python fallback runs
+        return f"compiling {what} failed: no temporary folder ({exc})"
     atexit.register(shutil.rmtree, folder, True)
     out = folder / f"{Path(source).stem}.so"
-    error = _compile(cc, source, what, folder, out, headers)
+    try:
+        error = _compile(cc, source, what, folder, out, headers)
+    except OSError as exc:  # a header could not be written
+        return f"compiling {what} failed: {exc}"
     return error if error is not None else _load(out, what)
 
 
