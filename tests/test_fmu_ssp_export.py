@@ -253,3 +253,23 @@ def test_export_refuses_an_interface_an_importer_would_not_choose(tmp_path):
     with system, pytest.raises(FMUInputError, match="vdp runs as ME, but SSP does not name the interface"):
         system.to_ssp(tmp_path / "me.ssp")
     assert not (tmp_path / "me.ssp").exists()
+
+
+def test_a_system_without_connections_or_scalar_connectors_is_valid_ssp(tmp_path):
+    """One FMU, no connections (dmeda fmu cosim of a single FMU): no empty ssd:Connections, and
+    no empty ssd:Connectors for an FMU whose variables are all arrays (StateSpace); the schema
+    wants one child at least in each (the archive was written and failed validation)."""
+    (tmp_path / "vdp.fmu").write_bytes(cache.reference_fmu("VanDerPol", 2).read_bytes())
+    (tmp_path / "ss.fmu").write_bytes(cache.reference_fmu("StateSpace", 3).read_bytes())
+    for name in ("vdp", "ss"):
+        (tmp_path / f"{name}.toml").write_text(f'[fmus]\n{name} = "{name}.fmu"\n')
+        system, _ = load_system(tmp_path / f"{name}.toml")
+        with system:
+            system.to_ssp(tmp_path / f"{name}.ssp", 0.1, 0.01)
+        with zipfile.ZipFile(tmp_path / f"{name}.ssp") as zf:
+            text = zf.read("SystemStructure.ssd").decode()
+        validate_ssd(text)
+        assert "<ssd:Connections>" not in text and ("<ssd:Connectors>" in text) == (name == "vdp")
+        again, _ = load_system(tmp_path / f"{name}.ssp")
+        with again:
+            assert list(again.blocks) == [name] and again.connections == []

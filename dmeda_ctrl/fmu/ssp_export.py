@@ -333,7 +333,9 @@ def _component(
     head = f'<ssd:Component{_attrs(name=name)} type="application/x-fmu-sharedlibrary"{_attrs(source=source)}>'
     connectors = _connectors(block, parts.declared, parts.extra.get(block.name, ()))
     bindings = _bindings(block.name, values, name)
-    return [head, "<ssd:Connectors>", *connectors, "</ssd:Connectors>", *bindings, "</ssd:Component>"]
+    if connectors:  # the schema wants an ssd:Connectors to hold one at least
+        connectors = ["<ssd:Connectors>", *connectors, "</ssd:Connectors>"]
+    return [head, *connectors, *bindings, "</ssd:Component>"]
 
 
 def _system_connector(c: SspConnector) -> str:
@@ -392,7 +394,8 @@ def _flat_system(system: Any, name: str, parts: _Parts) -> list[str]:
     lines = [f"<ssd:System{_attrs(name=name)}><ssd:Elements>"]
     for inst, b in blocks.items():
         lines += _component(inst, b, parts.resources[inst], parts.values[inst], parts)
-    lines.append("</ssd:Elements><ssd:Connections>")
+    lines.append("</ssd:Elements>")
+    conns: list[str] = []
     kinds = {f"{inst}.{n}": k for inst, b in blocks.items() for n, k in _connector_names(b).items()}
     united = {
         e
@@ -409,8 +412,10 @@ def _flat_system(system: Any, name: str, parts: _Parts) -> list[str]:
         if kind == "unit" and {source, target} <= united:
             linear = None  # the units written give the conversion again
         (si, _, sv), (ti, _, tv) = source.partition("."), target.partition(".")
-        lines.append(_connection_xml(si, sv, ti, tv, _linear_xml(linear)))
-    lines.append("</ssd:Connections></ssd:System>")
+        conns.append(_connection_xml(si, sv, ti, tv, _linear_xml(linear)))
+    if conns:  # the schema wants an ssd:Connections to hold one at least
+        lines += ["<ssd:Connections>", *conns, "</ssd:Connections>"]
+    lines.append("</ssd:System>")
     return lines
 
 
