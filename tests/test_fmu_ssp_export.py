@@ -273,3 +273,28 @@ def test_a_system_without_connections_or_scalar_connectors_is_valid_ssp(tmp_path
         again, _ = load_system(tmp_path / f"{name}.ssp")
         with again:
             assert list(again.blocks) == [name] and again.connections == []
+
+
+def test_an_integer_beyond_32_bits_is_refused_and_nothing_written(tmp_path):
+    """SSP 1.0's ssv:Integer is an xs:int: an Int64 start value of 2^40 was written as it is (an
+    archive that fails validation and other tools reject); refused, naming the range. The ends
+    of the range are written and validate."""
+    (tmp_path / "ft.fmu").write_bytes(cache.reference_fmu("Feedthrough", 3).read_bytes())
+    (tmp_path / "ft.toml").write_text('[fmus]\nft = "ft.fmu"\n[start]\n"ft.Int64_input" = 1099511627776\n')
+    system, _ = load_system(tmp_path / "ft.toml")
+    with system:
+        with pytest.raises(
+            FMUInputError,
+            match=r"^SSP export: ft.Int64_input: the integer 1099511627776 is outside the range of SSP "
+            r"1.0's ssv:Integer \(32 bits, -2147483648 to 2147483647\)$",
+        ):
+            system.to_ssp(tmp_path / "ft.ssp")
+        assert list(tmp_path.glob("ft*.ssp*")) == []
+        system.start["ft.Int64_input"] = -(2**31)
+        system.start["ft.UInt64_input"] = 2**31 - 1
+        system.to_ssp(tmp_path / "ft.ssp")
+    with zipfile.ZipFile(tmp_path / "ft.ssp") as zf:
+        validate_ssd(zf.read("SystemStructure.ssd").decode())
+    again, _ = load_system(tmp_path / "ft.ssp")
+    with again:
+        assert again.start == {"ft.Int64_input": -(2**31), "ft.UInt64_input": 2**31 - 1}

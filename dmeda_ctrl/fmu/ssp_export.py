@@ -32,8 +32,9 @@ that connection: a unit conversion plainly (the connectors' units give it again 
 re-import; flat, where only a system connector had the unit, as the connection's
 ``ssc:LinearTransformation``), a linear transformation with its ``ssc:LinearTransformation``.
 Refused (one-line :class:`~dmeda_ctrl.errors.FMUInputError`): native and signal blocks (no
-FMU to put in the archive: export them as FMUs first), array values (SSP 1.0 has none), and
-an FMU run through the interface a re-import would not choose (SSP does not name it).
+FMU to put in the archive: export them as FMUs first), array values (SSP 1.0 has none),
+integers beyond 32 bits (its ``ssv:Integer``), and an FMU run through the interface a
+re-import would not choose (SSP does not name it).
 """
 
 from __future__ import annotations
@@ -107,11 +108,20 @@ def _attrs(**kw: Any) -> str:
     return "".join(f" {k}={quoteattr(str(v))}" for k, v in kw.items() if v is not None)
 
 
+#: The values of an ``ssv:Integer`` (``xs:int``).
+_INT_RANGE = (-(2**31), 2**31 - 1)
+
+
 def _typed(value: Any, what: str) -> str:
     """An ``ssv:`` typed value element."""
     if isinstance(value, (bool, np.bool_)):
         return f'<ssv:Boolean value="{str(bool(value)).lower()}"/>'
     if isinstance(value, numbers.Integral):
+        if not _INT_RANGE[0] <= int(value) <= _INT_RANGE[1]:
+            raise FMUInputError(
+                f"SSP export: {what}: the integer {int(value)} is outside the range of SSP 1.0's "
+                f"ssv:Integer (32 bits, {_INT_RANGE[0]} to {_INT_RANGE[1]})"
+            )
         return f'<ssv:Integer value="{int(value)}"/>'
     if isinstance(value, numbers.Real):
         if not math.isfinite(value):
