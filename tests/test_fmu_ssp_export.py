@@ -298,3 +298,27 @@ def test_an_integer_beyond_32_bits_is_refused_and_nothing_written(tmp_path):
     again, _ = load_system(tmp_path / "ft.ssp")
     with again:
         assert again.start == {"ft.Int64_input": -(2**31), "ft.UInt64_input": 2**31 - 1}
+
+
+def test_a_character_xml_cannot_hold_is_refused_and_nothing_written(tmp_path):
+    """A String value with a control character was written into the SSD as it is: the archive
+    came out under a success exit and its re-import failed ("not valid XML"). Refused, named;
+    the characters XML escapes (<&>"' and a newline) are written and read back as they were."""
+    (tmp_path / "ft.fmu").write_bytes(cache.reference_fmu("Feedthrough", 3).read_bytes())
+    (tmp_path / "ft.toml").write_text('[fmus]\nft = "ft.fmu"\n[start]\n"ft.String_input" = "a\\u0001b"\n')
+    system, _ = load_system(tmp_path / "ft.toml")
+    with system:
+        with pytest.raises(
+            FMUInputError,
+            match=r"^SSP export: ft.String_input: the string 'a\\x01b' holds the character '\\x01', "
+            "which XML 1.0 cannot hold$",
+        ):
+            system.to_ssp(tmp_path / "ft.ssp")
+        assert list(tmp_path.glob("ft*.ssp*")) == []
+        system.start["ft.String_input"] = "<&>\"' \n\ttab é 𝄞"
+        system.to_ssp(tmp_path / "ft.ssp")
+    with zipfile.ZipFile(tmp_path / "ft.ssp") as zf:
+        validate_ssd(zf.read("SystemStructure.ssd").decode())
+    again, _ = load_system(tmp_path / "ft.ssp")
+    with again:
+        assert again.start == {"ft.String_input": "<&>\"' \n\ttab é 𝄞"}

@@ -33,7 +33,8 @@ re-import; flat, where only a system connector had the unit, as the connection's
 ``ssc:LinearTransformation``), a linear transformation with its ``ssc:LinearTransformation``.
 Refused (one-line :class:`~dmeda_ctrl.errors.FMUInputError`): native and signal blocks (no
 FMU to put in the archive: export them as FMUs first), array values (SSP 1.0 has none),
-integers beyond 32 bits (its ``ssv:Integer``), and an FMU run through the interface a
+integers beyond 32 bits (its ``ssv:Integer``), text with a character XML 1.0 cannot hold
+(a control character), and an FMU run through the interface a
 re-import would not choose (SSP does not name it).
 """
 
@@ -42,6 +43,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+import re
 import zipfile
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field, fields
@@ -104,8 +106,22 @@ class _Parts:
         return used
 
 
+#: A character XML 1.0 cannot hold, escaped or not (the control characters but tab, LF, CR).
+_NOT_XML = re.compile("[^\t\n\r\x20-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
+
+
+def _xml_text(text: str, what: str) -> str:
+    """*text*, refused when it holds a character XML 1.0 cannot hold (the SSD would not parse)."""
+    bad = _NOT_XML.search(text)
+    if bad is not None:
+        raise FMUInputError(
+            f"SSP export: {what} {text!r} holds the character {bad.group()!r}, which XML 1.0 cannot hold"
+        )
+    return text
+
+
 def _attrs(**kw: Any) -> str:
-    return "".join(f" {k}={quoteattr(str(v))}" for k, v in kw.items() if v is not None)
+    return "".join(f" {k}={quoteattr(_xml_text(str(v), k))}" for k, v in kw.items() if v is not None)
 
 
 #: The values of an ``ssv:Integer`` (``xs:int``).
@@ -128,7 +144,7 @@ def _typed(value: Any, what: str) -> str:
             raise FMUInputError(f"SSP export: {what}: the value {value!r} is not finite")
         return f'<ssv:Real value="{float(value)!r}"/>'
     if isinstance(value, str):
-        return f"<ssv:String{_attrs(value=value)}/>"
+        return f"<ssv:String value={quoteattr(_xml_text(value, f'{what}: the string'))}/>"
     raise FMUInputError(f"SSP export: {what}: {value!r} has no SSP 1.0 form (scalars only, no arrays)")
 
 
