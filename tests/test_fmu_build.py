@@ -679,3 +679,27 @@ def test_helper_cache_a_full_temporary_folder_is_a_reason_not_a_crash(monkeypatc
     monkeypatch.setattr(Path, "write_text", refuse)
     said = build.helper_library("cloop.c", "the loop", {"extra.h": "/* x */\n"})
     assert said == "compiling the loop failed: [Errno 28] No space left on device"
+
+
+def test_helper_cache_a_folder_no_library_loads_from_falls_back_to_a_temporary_folder(
+    monkeypatch, tmp_path, cache_root, caplog
+):
+    """A cache on a noexec mount: every library built there fails to load ("failed to map
+    segment"). The helper is compiled into a temporary folder and loaded from there (the load
+    error was returned: the callers ran their Python fallback in every process)."""
+    log = _logging_compiler(tmp_path, monkeypatch)
+    folder = cache_root / helper_cache.CACHE_KIND
+    real_cdll = ctypes.CDLL
+
+    def noexec(name, *args, **kwargs):
+        if str(name).startswith(str(folder)):
+            raise OSError(f"{name}: failed to map segment from shared object")
+        return real_cdll(name, *args, **kwargs)
+
+    monkeypatch.setattr(helper_cache.ctypes, "CDLL", noexec)
+    caplog.set_level(logging.DEBUG, logger=helper_cache.__name__)
+    lib = build.helper_library("cloop.c", "the loop")
+    assert not isinstance(lib, str), lib
+    assert hasattr(lib, "dmeda_cloop_run") and Path(lib._name).parent.parent == Path(tempfile.gettempdir())
+    assert "failed to map segment" in caplog.text and _compilations(log) == 2  # the entry, then the temporary
+    shutil.rmtree(Path(lib._name).parent)

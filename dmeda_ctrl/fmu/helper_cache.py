@@ -20,7 +20,8 @@ entry that cannot be loaded (truncated, corrupt) is rebuilt over.  Only the tool
 names are ever replaced or removed (``dmeda cache clear --kind fmu-helpers``).
 
 ``DMEDA_FMU_HELPER_CACHE=0`` switches the cache off; then, as when the cache folder cannot be
-created or written (a read-only home, a bad ``$DMEDA_CACHE_DIR``), the library is compiled
+created or written (a read-only home, a bad ``$DMEDA_CACHE_DIR``) or a library just built
+there cannot be loaded from it (a folder on a ``noexec`` mount), the library is compiled
 into a temporary folder removed when the process exits (a debug-level log record says why).
 """
 
@@ -247,7 +248,13 @@ def _cached(cc: str, source: str, what: str, headers: Mapping[str, str]) -> Any:
             "fmu helper cache %s not writable (%s): compiling into a temporary folder", target.parent, exc
         )
         return _temporary(cc, source, what, headers)
-    return error if error is not None else _load(target, what)
+    if error is not None:
+        return error
+    lib = _load(target, what)
+    if isinstance(lib, str):  # built, but no library loads from there (a cache on a noexec mount)
+        _LOG.debug("%s: compiling into a temporary folder", lib)
+        return _temporary(cc, source, what, headers)
+    return lib
 
 
 def load_helper(cc: str, source: str, what: str, headers: Mapping[str, str] | None = None) -> Any:
