@@ -703,3 +703,21 @@ def test_helper_cache_a_folder_no_library_loads_from_falls_back_to_a_temporary_f
     assert hasattr(lib, "dmeda_cloop_run") and Path(lib._name).parent.parent == Path(tempfile.gettempdir())
     assert "failed to map segment" in caplog.text and _compilations(log) == 2  # the entry, then the temporary
     shutil.rmtree(Path(lib._name).parent)
+
+
+def test_helper_cache_key_follows_the_includes_of_included_files(monkeypatch, tmp_path):
+    """A change in a c/ header that an included header includes is a new entry (only the
+    source's own includes were read: the stale library of the old header was loaded). The
+    generated headers are keyed by their text, not looked up beside the source; a cycle ends."""
+    c_dir = tmp_path / "c"
+    c_dir.mkdir()
+    (c_dir / "a.c").write_text('#include "b.h"\n#include "gen.h"\nint a(void) { return B; }\n')
+    (c_dir / "b.h").write_text('#include "c.h"\n#include "b.h"\n#define B C\n')
+    (c_dir / "c.h").write_text("#define C 1\n")
+    (c_dir / "gen.h").write_text("/* not this one: the generated header is */\n")
+    monkeypatch.setattr(helper_cache, "_C_DIR", c_dir)
+    first = helper_cache.entry_name("gcc", "a.c", {"gen.h": "/* x */"})
+    (c_dir / "gen.h").write_text("/* changed, and not the one compiled */\n")
+    assert helper_cache.entry_name("gcc", "a.c", {"gen.h": "/* x */"}) == first
+    (c_dir / "c.h").write_text("#define C 2\n")
+    assert helper_cache.entry_name("gcc", "a.c", {"gen.h": "/* x */"}) != first

@@ -8,7 +8,7 @@ the ``fmu-helpers`` folder of the toolbox's user cache (:func:`dmeda_ctrl.cache.
 compiler.
 
 The entry is ``<stem>_<24 hex digits>.so``, the digits a SHA-256 of everything the library is
-made of: the source's name and text (and of any ``c/`` file it includes by quotes), every
+made of: the source's name and text (and of any ``c/`` file it includes by quotes, and so on), every
 generated header's name and text, the compiler's path and its ``--version`` output, the
 flags and the platform (operating system, machine, pointer size).  The package version is
 not part of the key: the sources are.
@@ -104,11 +104,25 @@ def compiler_identity(cc: str) -> str:
     return f"{os.path.realpath(cc)}\n{said}"
 
 
+def _included(text: str, headers: Mapping[str, str]) -> dict[str, str]:
+    """Name -> text of the ``c/`` files *text* includes by quotes, and of those they include."""
+    found: dict[str, str] = {}
+    todo = _INCLUDE.findall(text)
+    while todo:
+        name = todo.pop()
+        if name in found or name in headers:
+            continue
+        beside = _C_DIR / name  # a quoted include found beside the source
+        found[name] = beside.read_text(encoding="utf-8") if beside.is_file() else ""
+        todo += _INCLUDE.findall(found[name])
+    return found
+
+
 def _key(cc: str, source: str, text: str, headers: Mapping[str, str]) -> str:
     parts = [source, text]
-    for name in sorted(set(_INCLUDE.findall(text)) - set(headers)):
-        beside = _C_DIR / name  # a quoted include found beside the source
-        parts += [name, beside.read_text(encoding="utf-8") if beside.is_file() else ""]
+    included = _included(text, headers)
+    for name in sorted(included):
+        parts += [name, included[name]]
     for name in sorted(headers):
         parts += [name, headers[name]]
     parts += [compiler_identity(cc), *FLAGS]
