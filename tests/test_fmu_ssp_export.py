@@ -322,3 +322,56 @@ def test_a_character_xml_cannot_hold_is_refused_and_nothing_written(tmp_path):
     again, _ = load_system(tmp_path / "ft.ssp")
     with again:
         assert again.start == {"ft.String_input": "<&>\"' \n\ttab é 𝄞"}
+
+
+_EVERY_OPTION = {  # a value other than the default for each master option
+    "order": "gauss-seidel",
+    "sequence": ("vdp",),
+    "solver": "cvode",
+    "me_step": 0.002,
+    "tolerance": 1e-7,
+    "event_tolerance": 1e-10,
+    "fmu_tolerance": 1e-8,
+    "timeout": 30.0,
+    "record": ("vdp.x0",),
+    "algebraic_loops": "refuse",
+    "loop_tolerance": 1e-9,
+    "loop_iterations": 7,
+    "threads": 2,
+}
+
+
+@pytest.mark.parametrize("options", [_EVERY_OPTION, {"coupling": "stage"}], ids=["all", "stage"])
+def test_every_master_option_survives_the_archive(tmp_path, options):
+    """Every SystemOptions field that differs from its default is written in the master
+    annotation and read back (algebraic_loops, loop_tolerance, loop_iterations and threads
+    were written and then refused by the import as unknown options: the archive of a run
+    with --threads 2 could not be read again)."""
+    from dataclasses import fields
+
+    from dmeda_ctrl.fmu.system import SystemOptions
+
+    assert {f.name for f in fields(SystemOptions)} == set(_EVERY_OPTION) | {"coupling"}
+    (tmp_path / "vdp.fmu").write_bytes(cache.reference_fmu("VanDerPol", 2).read_bytes())
+    (tmp_path / "vdp.toml").write_text('[fmus]\nvdp = "vdp.fmu"\n')
+    system, _ = load_system(tmp_path / "vdp.toml", **options)
+    with system:
+        system.to_ssp(tmp_path / "vdp.ssp", 0.1, 0.01)
+        written = system.options
+    assert all(getattr(written, k) == v for k, v in options.items())
+    with zipfile.ZipFile(tmp_path / "vdp.ssp") as zf:
+        validate_ssd(zf.read("SystemStructure.ssd").decode())
+    again, defaults = load_system(tmp_path / "vdp.ssp")
+    with again:
+        assert again.options == written
+    assert {k: defaults[k] for k in options} == options
+    if "threads" in options:
+        from dmeda_ctrl.fmu.ssp import read_ssp
+
+        with zipfile.ZipFile(tmp_path / "vdp.ssp") as zf:
+            text = zf.read("SystemStructure.ssd").decode()
+        (tmp_path / "bad.ssd").write_text(text.replace('threads="2"', 'threads="2.5"'))
+        with pytest.raises(
+            FMUInputError, match=r"^bad.ssd: master option threads must be an integer, got '2.5'$"
+        ):
+            read_ssp(tmp_path / "bad.ssd")

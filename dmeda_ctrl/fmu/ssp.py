@@ -350,9 +350,10 @@ def _experiment(root: ET.Element, where: str) -> dict[str, float]:
     return out
 
 
-_TEXT_OPTIONS = ("order", "coupling", "solver")
+_TEXT_OPTIONS = ("order", "coupling", "solver", "algebraic_loops")
 _LIST_OPTIONS = ("sequence", "record")
-_NUMBER_OPTIONS = ("me_step", "tolerance", "event_tolerance", "fmu_tolerance", "timeout")
+_NUMBER_OPTIONS = ("me_step", "tolerance", "event_tolerance", "fmu_tolerance", "timeout", "loop_tolerance")
+_INTEGER_OPTIONS = ("loop_iterations", "threads")
 
 
 def _annotations(exp: ET.Element, where: str) -> dict[str, Any]:
@@ -377,14 +378,23 @@ def _annotations(exp: ET.Element, where: str) -> dict[str, Any]:
                     out[key] = tuple(raw.split())
                 elif key in _NUMBER_OPTIONS:
                     out[key] = _number(raw, f"master option {key}", where)
+                elif key in _INTEGER_OPTIONS:
+                    out[key] = _integer(raw, f"master option {key}", where)
                 else:
-                    known = _TEXT_OPTIONS + _LIST_OPTIONS + _NUMBER_OPTIONS
+                    known = _TEXT_OPTIONS + _LIST_OPTIONS + _NUMBER_OPTIONS + _INTEGER_OPTIONS
                     close = difflib.get_close_matches(key, known, n=1)
                     hint = f" (did you mean {close[0]!r}?)" if close else ""
                     raise FMUInputError(
                         f"{where}: {MASTER_ANNOTATION} annotation: unknown option {key!r}{hint}"
                     )
     return out
+
+
+def _integer(raw: str, what: str, where: str) -> int:
+    try:
+        return int(raw.strip())
+    except ValueError:
+        raise FMUInputError(f"{where}: {what} must be an integer, got {raw!r}") from None
 
 
 def _number(raw: str, what: str, where: str) -> float:
