@@ -721,3 +721,23 @@ def test_helper_cache_key_follows_the_includes_of_included_files(monkeypatch, tm
     assert helper_cache.entry_name("gcc", "a.c", {"gen.h": "/* x */"}) == first
     (c_dir / "c.h").write_text("#define C 2\n")
     assert helper_cache.entry_name("gcc", "a.c", {"gen.h": "/* x */"}) != first
+
+
+@pytest.mark.parametrize("kept", [0.9, 0.5])
+def test_helper_cache_rebuilds_a_truncated_entry_instead_of_crashing(monkeypatch, tmp_path, cache_root, kept):
+    """An entry cut short (a crash before its blocks reached the disk, a copy that ran out of
+    room): the loader maps it and the process died of SIGBUS (or, at 90 %, loaded a library
+    without its section headers) in every later run. Its ELF headers say it is short: rebuilt."""
+    log = _logging_compiler(tmp_path, monkeypatch)
+    lib = build.helper_library("cloop.c", "the loop")
+    entry = Path(lib._name)
+    assert not helper_cache._truncated(entry)
+    data = entry.read_bytes()
+    entry.write_bytes(data[: int(len(data) * kept)])
+    assert helper_cache._truncated(entry)
+    done = subprocess.run([sys.executable, "-c", _LOAD_LOOP], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, (done.returncode, done.stderr[-500:])
+    assert done.stdout.strip() == str(entry) and _compilations(log) == 2
+    assert not helper_cache._truncated(entry)
+    (tmp_path / "other").write_bytes(b"not an ELF file at all")
+    assert not helper_cache._truncated(tmp_path / "other")  # other formats: the loader decides

@@ -15,8 +15,10 @@ not part of the key: the sources are.
 
 Concurrent builders are safe: each compiles in a private ``.build_*`` folder inside the cache
 folder and renames the library onto the entry (:func:`os.replace`, atomic), so no process
-ever loads a half-written file; two builders of one entry both end with a valid library.  An
-entry that cannot be loaded (truncated, corrupt) is rebuilt over.  Only the toolbox's own
+ever loads a half-written file (the library is flushed to disk before it is renamed); two
+builders of one entry both end with a valid library.  An entry that cannot be loaded
+(corrupt) is rebuilt over, and so is an ELF file shorter than its headers say (truncated: the
+loader would map it and the process die of SIGBUS, so it is not loaded).  Only the toolbox's own
 names are ever replaced or removed (``dmeda cache clear --kind fmu-helpers``).
 
 ``DMEDA_FMU_HELPER_CACHE=0`` switches the cache off; then, as when the cache folder cannot be
@@ -217,6 +219,43 @@ def _load(path: Path, what: str) -> Any:
         return f"loading {what} failed: {exc}"
 
 
+def _flush(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _truncated(path: Path) -> bool:
+    """Whether *path* is an ELF file shorter than its headers say (other formats: False).
+
+    The dynamic loader maps such a file and faults (SIGBUS) reading the part that is missing,
+    where a corrupt header only fails the load.
+    """
+    try:
+        with open(path, "rb") as f:
+            data = f.read(1 << 16)
+            size = os.fstat(f.fileno()).st_size
+    except OSError:
+        return False  # the load says why
+    if data[:4] != b"\x7fELF" or len(data) < 6:
+        return False
+    wide, order = data[4] == 2, "<" if data[5] == 1 else ">"
+    head = order + ("16xHHIQQQIHHHHHH" if wide else "16xHHIIIIIHHHHHH")
+    if len(data) < struct.calcsize(head):
+        return True
+    _, _, _, _, phoff, shoff, _, _, phsize, phnum, shsize, shnum, _ = struct.unpack_from(head, data)
+    end = max(phoff + phsize * phnum, shoff + shsize * shnum)
+    if phoff + phsize * phnum > len(data):
+        return end > size  # program headers beyond what was read: a loader's file, not ours
+    entry = order + ("4xIQ16xQ" if wide else "II8xI")  # p_offset and p_filesz of each header
+    for k in range(phnum):
+        offset, filesz = struct.unpack_from(entry, data, phoff + k * phsize)[-2:]
+        end = max(end, offset + filesz)
+    return size < end
+
+
 class _Unwritable(Exception):
     """The cache folder refused a write (the caller compiles into a temporary folder)."""
 
@@ -235,6 +274,7 @@ def _build_entry(cc: str, source: str, what: str, target: Path, headers: Mapping
         if error is not None:
             return error
         try:
+            _flush(build / target.name)  # on disk before its name is (no truncated entry after a crash)
             os.replace(build / target.name, target)
         except OSError as exc:
             raise _Unwritable(str(exc)) from exc
@@ -250,10 +290,12 @@ def _cached(cc: str, source: str, what: str, headers: Mapping[str, str]) -> Any:
     except (ConfigError, OSError) as exc:
         _LOG.debug("fmu helper cache unusable (%s): compiling %s into a temporary folder", exc, what)
         return _temporary(cc, source, what, headers)
-    if target.is_file():
+    if target.is_file() and _truncated(target):  # loading it would fault (SIGBUS), not fail
+        _LOG.debug("cached %s is shorter than its ELF headers say: rebuilding it", target)
+    elif target.is_file():
         try:
             return ctypes.CDLL(str(target))
-        except OSError as exc:  # truncated or corrupt: rebuilt over
+        except OSError as exc:  # corrupt: rebuilt over
             _LOG.debug("cached %s cannot be loaded (%s): rebuilding it", target, exc)
     try:
         error = _build_entry(cc, source, what, target, headers)
