@@ -823,3 +823,19 @@ def test_cosim_system_threads_same_csv_and_limit(cli, tmp_path):
     assert one.read_bytes() == two.read_bytes()
     proc = cli("fmu", "cosim", "--system", str(toml), "--threads", "65")
     assert proc.returncode == 2 and "set DMEDA_MAX_WORKERS to raise it" in proc.stderr
+
+
+def test_cosim_export_ssp_needs_an_ssp_name_and_never_overwrites_the_system_file(cli, tmp_path):
+    """--export-ssp robot.toml wrote the zip archive over the system file the user wrote (and
+    x.ssd an archive the toolbox then read as XML and refused), exit 0; refused before the run:
+    exit 2, the file as it was, no CSV."""
+    (tmp_path / "vdp.fmu").write_bytes(cache.reference_fmu("VanDerPol", 2).read_bytes())
+    toml = tmp_path / "vdp.toml"
+    toml.write_text('[fmus]\nvdp = "vdp.fmu"\n')
+    for target in (toml, tmp_path / "vdp.ssd"):
+        args = ("--duration", "0.02", "--step", "0.01", "--csv", str(tmp_path / "o.csv"))
+        proc = cli("fmu", "cosim", "--system", str(toml), *args, "--export-ssp", str(target))
+        assert proc.returncode == 2, proc.stderr
+        assert f"SSP archive name must end in .ssp, got '{target.name}'" in proc.stderr
+        assert toml.read_text() == '[fmus]\nvdp = "vdp.fmu"\n' and not (tmp_path / "o.csv").exists()
+    assert not (tmp_path / "vdp.ssd").exists()

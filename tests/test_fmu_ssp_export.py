@@ -117,8 +117,13 @@ def test_export_refusals(tmp_path):
 
     system, _ = load_system(_robot_toml(tmp_path))
     with system:
-        with pytest.raises(OutputPathError, match="SSP archive"):
+        with pytest.raises(FMUInputError, match="SSP archive name must end in .ssp, got 'plant.fmu'"):
             write_ssp(system, tmp_path / "plant.fmu")  # one of its FMUs
+        (tmp_path / "plant.ssp").write_bytes((tmp_path / "plant.fmu").read_bytes())
+        system.blocks["plant"].handle.path = str(tmp_path / "plant.ssp")  # an FMU named .ssp
+        with pytest.raises(OutputPathError, match="SSP archive"):
+            write_ssp(system, tmp_path / "plant.ssp")
+        system.blocks["plant"].handle.path = str(tmp_path / "plant.fmu")
         (tmp_path / "folder.ssp").mkdir()
         with pytest.raises(OutputPathError, match="names a folder|is a folder|folder"):
             write_ssp(system, tmp_path / "folder.ssp")
@@ -375,3 +380,18 @@ def test_every_master_option_survives_the_archive(tmp_path, options):
             FMUInputError, match=r"^bad.ssd: master option threads must be an integer, got '2.5'$"
         ):
             read_ssp(tmp_path / "bad.ssd")
+
+
+def test_the_archive_name_must_end_in_ssp(tmp_path):
+    """System.to_ssp("x.ssd") wrote a zip archive under the name of the XML file (read again as
+    XML: refused) and to_ssp("robot.toml") over the system file; refused, nothing written."""
+    toml = _robot_toml(tmp_path)
+    before = toml.read_text()
+    system, _ = load_system(toml)
+    with system:
+        for name in ("robot.toml", "robot.ssd", "robot"):
+            with pytest.raises(FMUInputError, match=rf"^SSP archive name must end in .ssp, got '{name}'$"):
+                system.to_ssp(tmp_path / name)
+        system.to_ssp(tmp_path / "robot.SSP")
+    assert toml.read_text() == before and not (tmp_path / "robot.ssd").exists()
+    assert not (tmp_path / "robot").exists() and zipfile.is_zipfile(tmp_path / "robot.SSP")

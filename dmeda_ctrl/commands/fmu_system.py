@@ -178,6 +178,7 @@ def run_system(args: argparse.Namespace, config: Any) -> int:
         Exit status: 0, or 1 when an FMU discarded a step.
     """
     from ..fmu.results import result_format
+    from ..fmu.ssp_export import check_ssp_name
     from ..fmu.systemfile import load_system
 
     if args.fmu:
@@ -198,6 +199,8 @@ def run_system(args: argparse.Namespace, config: Any) -> int:
     _check_report_options(args)
     if args.export_ssp_flat and not args.export_ssp:
         raise FMUInputError("--export-ssp-flat applies with --export-ssp OUT.ssp")
+    if args.export_ssp:
+        check_ssp_name(args.export_ssp)  # before the run
     overrides.update({"algebraic_loops": args.algebraic_loops, "threads": args.threads})
     overrides.update({"loop_tolerance": args.loop_tolerance, "loop_iterations": args.loop_iterations})
     system, defaults = load_system(args.system, config, **overrides)

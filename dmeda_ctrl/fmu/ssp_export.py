@@ -24,8 +24,9 @@ out.ssp``) writes ``SystemStructure.ssd`` and the FMUs under ``resources/``:
 
 The prefixes are the standard's (``ssd``, ``ssc``, ``ssv``): libcosim matches them
 literally. The archive is written to a temporary file beside the target and renamed
-(:func:`dmeda_ctrl.io.atomic_path`); the target is checked first
-(:func:`dmeda_ctrl.io.check_output_file`: not a folder, not one of the FMUs).
+(:func:`dmeda_ctrl.io.atomic_path`); the target is checked first (:func:`check_ssp_name`:
+it ends in ``.ssp``; :func:`dmeda_ctrl.io.check_output_file`: not a folder, not one of the
+FMUs).
 
 The conversion blocks an SSP import put in a connection (:mod:`.ssp_units`) are written as
 that connection: a unit conversion plainly (the connectors' units give it again on
@@ -62,7 +63,7 @@ from .ssp_nested import SspConnector, SspSystem, check_structure, connector_valu
 from .ssp_values import NAMESPACES
 from .units import parse_unit
 
-__all__ = ["write_ssp", "ssd_text", "MASTER_ANNOTATION", "OSP_NAMESPACE", "DMEDA_NAMESPACE"]
+__all__ = ["write_ssp", "ssd_text", "check_ssp_name", "MASTER_ANNOTATION", "OSP_NAMESPACE", "DMEDA_NAMESPACE"]
 
 #: Namespace of the Open Simulation Platform's SSP annotations (libcosim's fixed step).
 OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
@@ -508,6 +509,32 @@ def ssd_text(
     return "\n".join(lines) + "\n"
 
 
+def check_ssp_name(path: str | os.PathLike[str]) -> Path:
+    """Refuse an archive name that does not end in ``.ssp``.
+
+    Parameters
+    ----------
+    path : path
+        The archive to write.
+
+    Returns
+    -------
+    Path
+        *path*.
+
+    Raises
+    ------
+    FMUInputError
+        Another suffix: an importer takes a ``.ssd`` for the XML file itself (and a ``.toml``
+        for a system file), so the archive would not be read again, and the name may be the
+        system file the user wrote.
+    """
+    target = Path(path)
+    if target.suffix.lower() != ".ssp":
+        raise FMUInputError(f"SSP archive name must end in .ssp, got {target.name!r}")
+    return target
+
+
 def write_ssp(
     system: Any,
     path: str | os.PathLike[str],
@@ -543,11 +570,12 @@ def write_ssp(
     Raises
     ------
     FMUInputError
-        A block that is not an FMU, a value SSP cannot hold, an interface an importer
+        A name not ending in ``.ssp``, a block that is not an FMU, a value SSP cannot hold, an interface an importer
         would not choose; nested: a system changed since it was read (an FMU or connection
         added or removed), or a bound system connector whose variables were given values one
         binding cannot give.
     """
+    check_ssp_name(path)
     blocks = _fmu_blocks(system)
     resources = _resources(blocks)
     target = check_output_file(
