@@ -16,6 +16,7 @@ import ctypes
 import logging
 import os
 import shutil
+import struct
 import subprocess
 import sys
 import tempfile
@@ -741,3 +742,8 @@ def test_helper_cache_rebuilds_a_truncated_entry_instead_of_crashing(monkeypatch
     assert not helper_cache._truncated(entry)
     (tmp_path / "other").write_bytes(b"not an ELF file at all")
     assert not helper_cache._truncated(tmp_path / "other")  # other formats: the loader decides
+    bad = bytearray(data)  # one program header of 1 byte at the file's last byte: corrupt, no crash
+    struct.pack_into("<Q", bad, 32, len(bad) - 1)
+    struct.pack_into("<HH", bad, 54, 1, 1)
+    (tmp_path / "bad.so").write_bytes(bytes(bad))
+    assert helper_cache._truncated(tmp_path / "bad.so")

@@ -250,9 +250,12 @@ def _truncated(path: Path) -> bool:
     if phoff + phsize * phnum > len(data):
         return end > size  # program headers beyond what was read: a loader's file, not ours
     entry = order + ("4xIQ16xQ" if wide else "II8xI")  # p_offset and p_filesz of each header
-    for k in range(phnum):
-        offset, filesz = struct.unpack_from(entry, data, phoff + k * phsize)[-2:]
-        end = max(end, offset + filesz)
+    try:
+        for k in range(phnum):
+            offset, filesz = struct.unpack_from(entry, data, phoff + k * phsize)[-2:]
+            end = max(end, offset + filesz)
+    except struct.error:  # headers smaller than a header: corrupt, rebuilt
+        return True
     return size < end
 
 
