@@ -507,7 +507,8 @@ class ClearResult:
 
 
 def _remove_empty_dirs(folder: Path) -> None:
-    for sub in sorted((p for p in folder.rglob("*") if p.is_dir()), key=lambda p: len(p.parts), reverse=True):
+    subs = (p for p in folder.rglob("*") if p.is_dir() and not p.name.startswith(_BUILD_PREFIX))
+    for sub in sorted(subs, key=lambda p: len(p.parts), reverse=True):  # a build's is its own
         with contextlib.suppress(OSError):
             sub.rmdir()  # only succeeds when empty
 

@@ -301,3 +301,7 @@ def test_the_fmu_helpers_are_counted_and_cleared_by_their_names(root: Path) -> N
     res = cache.clear_cache(["fmu-helpers"])
     assert (res.files, res.bytes) == (2, 20) and mine.read_text() == "keep"
     assert not stale.exists() and fresh.is_dir()  # a build under way is not removed
+    just_made = folder / ".build_justmade"  # mkdtemp'd, the headers not yet written: empty
+    just_made.mkdir()
+    cache.clear_cache(["fmu-helpers"])
+    assert just_made.is_dir()  # it was removed as an empty folder: the build's compilation failed
