@@ -16,6 +16,7 @@ import ctypes
 import logging
 import os
 import shutil
+import struct
 import subprocess
 import sys
 import tempfile
@@ -628,3 +629,121 @@ def test_helper_cache_switched_off_compiles_into_a_temporary_folder(monkeypatch,
     assert _compilations(log) == 2 and not cache_root.exists()
     for folder in folders:  # removed at exit (atexit); here by hand
         shutil.rmtree(folder)
+
+
+def _fake_compiler(tmp_path: Path, name: str, body: str) -> str:
+    """A compiler script that answers --version and runs *body* for a compilation."""
+    script = tmp_path / name
+    script.write_text(
+        f'#!/bin/sh\ncase " $* " in *" --version "*) echo "{name} 1.0"; exit 0;; esac\n{body}\n'
+    )
+    script.chmod(0o755)
+    return str(script)
+
+
+def test_helper_cache_a_failing_compiler_s_reason_is_one_line(tmp_path, cache_root):
+    """The reason the callers' Python fallback logs is one line: with no line naming an error the
+    first line printed (it was all of stderr, newlines included), and a compiler that printed
+    nothing (killed) says so with its exit status (it was an empty reason)."""
+    noisy = _fake_compiler(
+        tmp_path, "noisycc", "echo 'cc1: fatal: out of memory' >&2\necho 'more' >&2\nexit 1"
+    )
+    said = helper_cache.load_helper(noisy, "cloop.c", "the loop")
+    assert said == "compiling the loop failed: cc1: fatal: out of memory"
+    killed = _fake_compiler(tmp_path, "killedcc", "kill -9 $$")
+    said = helper_cache.load_helper(killed, "cloop.c", "the loop")
+    assert said == "compiling the loop failed: it printed nothing (exit -9)"
+    assert _entries(cache_root / helper_cache.CACHE_KIND) == []
+
+
+def test_helper_cache_a_full_temporary_folder_is_a_reason_not_a_crash(monkeypatch, tmp_path, cache_root):
+    """No cache and no room in the temp folder: the reason is returned for the caller's Python
+    fallback (the OSError escaped helper_library: the co-simulation crashed instead of stepping
+    in Python)."""
+    monkeypatch.setenv(helper_cache.SWITCH, "0")
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(helper_cache.tempfile, "mkdtemp", full)
+    said = build.helper_library("cloop.c", "the loop")
+    assert said == "compiling the loop failed: no temporary folder ([Errno 28] No space left on device)"
+    monkeypatch.undo()
+    monkeypatch.setenv(helper_cache.SWITCH, "0")
+    real_write = Path.write_text
+
+    def refuse(self, *args, **kwargs):
+        if self.name == "extra.h":
+            raise OSError(28, "No space left on device")
+        return real_write(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", refuse)
+    said = build.helper_library("cloop.c", "the loop", {"extra.h": "/* x */\n"})
+    assert said == "compiling the loop failed: [Errno 28] No space left on device"
+
+
+def test_helper_cache_a_folder_no_library_loads_from_falls_back_to_a_temporary_folder(
+    monkeypatch, tmp_path, cache_root, caplog
+):
+    """A cache on a noexec mount: every library built there fails to load ("failed to map
+    segment"). The helper is compiled into a temporary folder and loaded from there (the load
+    error was returned: the callers ran their Python fallback in every process)."""
+    log = _logging_compiler(tmp_path, monkeypatch)
+    folder = cache_root / helper_cache.CACHE_KIND
+    real_cdll = ctypes.CDLL
+
+    def noexec(name, *args, **kwargs):
+        if str(name).startswith(str(folder)):
+            raise OSError(f"{name}: failed to map segment from shared object")
+        return real_cdll(name, *args, **kwargs)
+
+    monkeypatch.setattr(helper_cache.ctypes, "CDLL", noexec)
+    caplog.set_level(logging.DEBUG, logger=helper_cache.__name__)
+    lib = build.helper_library("cloop.c", "the loop")
+    assert not isinstance(lib, str), lib
+    assert hasattr(lib, "dmeda_cloop_run") and Path(lib._name).parent.parent == Path(tempfile.gettempdir())
+    assert "failed to map segment" in caplog.text and _compilations(log) == 2  # the entry, then the temporary
+    shutil.rmtree(Path(lib._name).parent)
+
+
+def test_helper_cache_key_follows_the_includes_of_included_files(monkeypatch, tmp_path):
+    """A change in a c/ header that an included header includes is a new entry (only the
+    source's own includes were read: the stale library of the old header was loaded). The
+    generated headers are keyed by their text, not looked up beside the source; a cycle ends."""
+    c_dir = tmp_path / "c"
+    c_dir.mkdir()
+    (c_dir / "a.c").write_text('#include "b.h"\n#include "gen.h"\nint a(void) { return B; }\n')
+    (c_dir / "b.h").write_text('#include "c.h"\n#include "b.h"\n#define B C\n')
+    (c_dir / "c.h").write_text("#define C 1\n")
+    (c_dir / "gen.h").write_text("/* not this one: the generated header is */\n")
+    monkeypatch.setattr(helper_cache, "_C_DIR", c_dir)
+    first = helper_cache.entry_name("gcc", "a.c", {"gen.h": "/* x */"})
+    (c_dir / "gen.h").write_text("/* changed, and not the one compiled */\n")
+    assert helper_cache.entry_name("gcc", "a.c", {"gen.h": "/* x */"}) == first
+    (c_dir / "c.h").write_text("#define C 2\n")
+    assert helper_cache.entry_name("gcc", "a.c", {"gen.h": "/* x */"}) != first
+
+
+@pytest.mark.parametrize("kept", [0.9, 0.5])
+def test_helper_cache_rebuilds_a_truncated_entry_instead_of_crashing(monkeypatch, tmp_path, cache_root, kept):
+    """An entry cut short (a crash before its blocks reached the disk, a copy that ran out of
+    room): the loader maps it and the process died of SIGBUS (or, at 90 %, loaded a library
+    without its section headers) in every later run. Its ELF headers say it is short: rebuilt."""
+    log = _logging_compiler(tmp_path, monkeypatch)
+    lib = build.helper_library("cloop.c", "the loop")
+    entry = Path(lib._name)
+    assert not helper_cache._truncated(entry)
+    data = entry.read_bytes()
+    entry.write_bytes(data[: int(len(data) * kept)])
+    assert helper_cache._truncated(entry)
+    done = subprocess.run([sys.executable, "-c", _LOAD_LOOP], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, (done.returncode, done.stderr[-500:])
+    assert done.stdout.strip() == str(entry) and _compilations(log) == 2
+    assert not helper_cache._truncated(entry)
+    (tmp_path / "other").write_bytes(b"not an ELF file at all")
+    assert not helper_cache._truncated(tmp_path / "other")  # other formats: the loader decides
+    bad = bytearray(data)  # one program header of 1 byte at the file's last byte: corrupt, no crash
+    struct.pack_into("<Q", bad, 32, len(bad) - 1)
+    struct.pack_into("<HH", bad, 54, 1, 1)
+    (tmp_path / "bad.so").write_bytes(bytes(bad))
+    assert helper_cache._truncated(tmp_path / "bad.so")

@@ -117,8 +117,13 @@ def test_export_refusals(tmp_path):
 
     system, _ = load_system(_robot_toml(tmp_path))
     with system:
-        with pytest.raises(OutputPathError, match="SSP archive"):
+        with pytest.raises(FMUInputError, match="SSP archive name must end in .ssp, got 'plant.fmu'"):
             write_ssp(system, tmp_path / "plant.fmu")  # one of its FMUs
+        (tmp_path / "plant.ssp").write_bytes((tmp_path / "plant.fmu").read_bytes())
+        system.blocks["plant"].handle.path = str(tmp_path / "plant.ssp")  # an FMU named .ssp
+        with pytest.raises(OutputPathError, match="SSP archive"):
+            write_ssp(system, tmp_path / "plant.ssp")
+        system.blocks["plant"].handle.path = str(tmp_path / "plant.fmu")
         (tmp_path / "folder.ssp").mkdir()
         with pytest.raises(OutputPathError, match="names a folder|is a folder|folder"):
             write_ssp(system, tmp_path / "folder.ssp")
@@ -253,3 +258,140 @@ def test_export_refuses_an_interface_an_importer_would_not_choose(tmp_path):
     with system, pytest.raises(FMUInputError, match="vdp runs as ME, but SSP does not name the interface"):
         system.to_ssp(tmp_path / "me.ssp")
     assert not (tmp_path / "me.ssp").exists()
+
+
+def test_a_system_without_connections_or_scalar_connectors_is_valid_ssp(tmp_path):
+    """One FMU, no connections (dmeda fmu cosim of a single FMU): no empty ssd:Connections, and
+    no empty ssd:Connectors for an FMU whose variables are all arrays (StateSpace); the schema
+    wants one child at least in each (the archive was written and failed validation)."""
+    (tmp_path / "vdp.fmu").write_bytes(cache.reference_fmu("VanDerPol", 2).read_bytes())
+    (tmp_path / "ss.fmu").write_bytes(cache.reference_fmu("StateSpace", 3).read_bytes())
+    for name in ("vdp", "ss"):
+        (tmp_path / f"{name}.toml").write_text(f'[fmus]\n{name} = "{name}.fmu"\n')
+        system, _ = load_system(tmp_path / f"{name}.toml")
+        with system:
+            system.to_ssp(tmp_path / f"{name}.ssp", 0.1, 0.01)
+        with zipfile.ZipFile(tmp_path / f"{name}.ssp") as zf:
+            text = zf.read("SystemStructure.ssd").decode()
+        validate_ssd(text)
+        assert "<ssd:Connections>" not in text and ("<ssd:Connectors>" in text) == (name == "vdp")
+        again, _ = load_system(tmp_path / f"{name}.ssp")
+        with again:
+            assert list(again.blocks) == [name] and again.connections == []
+
+
+def test_an_integer_beyond_32_bits_is_refused_and_nothing_written(tmp_path):
+    """SSP 1.0's ssv:Integer is an xs:int: an Int64 start value of 2^40 was written as it is (an
+    archive that fails validation and other tools reject); refused, naming the range. The ends
+    of the range are written and validate."""
+    (tmp_path / "ft.fmu").write_bytes(cache.reference_fmu("Feedthrough", 3).read_bytes())
+    (tmp_path / "ft.toml").write_text('[fmus]\nft = "ft.fmu"\n[start]\n"ft.Int64_input" = 1099511627776\n')
+    system, _ = load_system(tmp_path / "ft.toml")
+    with system:
+        with pytest.raises(
+            FMUInputError,
+            match=r"^SSP export: ft.Int64_input: the integer 1099511627776 is outside the range of SSP "
+            r"1.0's ssv:Integer \(32 bits, -2147483648 to 2147483647\)$",
+        ):
+            system.to_ssp(tmp_path / "ft.ssp")
+        assert list(tmp_path.glob("ft*.ssp*")) == []
+        system.start["ft.Int64_input"] = -(2**31)
+        system.start["ft.UInt64_input"] = 2**31 - 1
+        system.to_ssp(tmp_path / "ft.ssp")
+    with zipfile.ZipFile(tmp_path / "ft.ssp") as zf:
+        validate_ssd(zf.read("SystemStructure.ssd").decode())
+    again, _ = load_system(tmp_path / "ft.ssp")
+    with again:
+        assert again.start == {"ft.Int64_input": -(2**31), "ft.UInt64_input": 2**31 - 1}
+
+
+def test_a_character_xml_cannot_hold_is_refused_and_nothing_written(tmp_path):
+    """A String value with a control character was written into the SSD as it is: the archive
+    came out under a success exit and its re-import failed ("not valid XML"). Refused, named;
+    the characters XML escapes (<&>"' and a newline) are written and read back as they were."""
+    (tmp_path / "ft.fmu").write_bytes(cache.reference_fmu("Feedthrough", 3).read_bytes())
+    (tmp_path / "ft.toml").write_text('[fmus]\nft = "ft.fmu"\n[start]\n"ft.String_input" = "a\\u0001b"\n')
+    system, _ = load_system(tmp_path / "ft.toml")
+    with system:
+        with pytest.raises(
+            FMUInputError,
+            match=r"^SSP export: ft.String_input: the string 'a\\x01b' holds the character '\\x01', "
+            "which XML 1.0 cannot hold$",
+        ):
+            system.to_ssp(tmp_path / "ft.ssp")
+        assert list(tmp_path.glob("ft*.ssp*")) == []
+        system.start["ft.String_input"] = "<&>\"' \n\ttab é 𝄞"
+        system.to_ssp(tmp_path / "ft.ssp")
+    with zipfile.ZipFile(tmp_path / "ft.ssp") as zf:
+        validate_ssd(zf.read("SystemStructure.ssd").decode())
+    again, _ = load_system(tmp_path / "ft.ssp")
+    with again:
+        assert again.start == {"ft.String_input": "<&>\"' \n\ttab é 𝄞"}
+
+
+_EVERY_OPTION = {  # a value other than the default for each master option
+    "order": "gauss-seidel",
+    "sequence": ("vdp",),
+    "solver": "cvode",
+    "me_step": 0.002,
+    "tolerance": 1e-7,
+    "event_tolerance": 1e-10,
+    "fmu_tolerance": 1e-8,
+    "timeout": 30.0,
+    "record": ("vdp.x0",),
+    "algebraic_loops": "refuse",
+    "loop_tolerance": 1e-9,
+    "loop_iterations": 7,
+    "threads": 2,
+}
+
+
+@pytest.mark.parametrize("options", [_EVERY_OPTION, {"coupling": "stage"}], ids=["all", "stage"])
+def test_every_master_option_survives_the_archive(tmp_path, options):
+    """Every SystemOptions field that differs from its default is written in the master
+    annotation and read back (algebraic_loops, loop_tolerance, loop_iterations and threads
+    were written and then refused by the import as unknown options: the archive of a run
+    with --threads 2 could not be read again)."""
+    from dataclasses import fields
+
+    from dmeda_ctrl.fmu.system import SystemOptions
+
+    assert {f.name for f in fields(SystemOptions)} == set(_EVERY_OPTION) | {"coupling"}
+    (tmp_path / "vdp.fmu").write_bytes(cache.reference_fmu("VanDerPol", 2).read_bytes())
+    (tmp_path / "vdp.toml").write_text('[fmus]\nvdp = "vdp.fmu"\n')
+    system, _ = load_system(tmp_path / "vdp.toml", **options)
+    with system:
+        system.to_ssp(tmp_path / "vdp.ssp", 0.1, 0.01)
+        written = system.options
+    assert all(getattr(written, k) == v for k, v in options.items())
+    with zipfile.ZipFile(tmp_path / "vdp.ssp") as zf:
+        validate_ssd(zf.read("SystemStructure.ssd").decode())
+    again, defaults = load_system(tmp_path / "vdp.ssp")
+    with again:
+        assert again.options == written
+    assert {k: defaults[k] for k in options} == options
+    if "threads" in options:
+        from dmeda_ctrl.fmu.ssp import read_ssp
+
+        with zipfile.ZipFile(tmp_path / "vdp.ssp") as zf:
+            text = zf.read("SystemStructure.ssd").decode()
+        (tmp_path / "bad.ssd").write_text(text.replace('threads="2"', 'threads="2.5"'))
+        with pytest.raises(
+            FMUInputError, match=r"^bad.ssd: master option threads must be an integer, got '2.5'$"
+        ):
+            read_ssp(tmp_path / "bad.ssd")
+
+
+def test_the_archive_name_must_end_in_ssp(tmp_path):
+    """System.to_ssp("x.ssd") wrote a zip archive under the name of the XML file (read again as
+    XML: refused) and to_ssp("robot.toml") over the system file; refused, nothing written."""
+    toml = _robot_toml(tmp_path)
+    before = toml.read_text()
+    system, _ = load_system(toml)
+    with system:
+        for name in ("robot.toml", "robot.ssd", "robot"):
+            with pytest.raises(FMUInputError, match=rf"^SSP archive name must end in .ssp, got '{name}'$"):
+                system.to_ssp(tmp_path / name)
+        system.to_ssp(tmp_path / "robot.SSP")
+    assert toml.read_text() == before and not (tmp_path / "robot.ssd").exists()
+    assert not (tmp_path / "robot").exists() and zipfile.is_zipfile(tmp_path / "robot.SSP")

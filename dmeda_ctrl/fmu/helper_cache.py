@@ -8,19 +8,22 @@ the ``fmu-helpers`` folder of the toolbox's user cache (:func:`dmeda_ctrl.cache.
 compiler.
 
 The entry is ``<stem>_<24 hex digits>.so``, the digits a SHA-256 of everything the library is
-made of: the source's name and text (and of any ``c/`` file it includes by quotes), every
+made of: the source's name and text (and of any ``c/`` file it includes by quotes, and so on), every
 generated header's name and text, the compiler's path and its ``--version`` output, the
 flags and the platform (operating system, machine, pointer size).  The package version is
 not part of the key: the sources are.
 
 Concurrent builders are safe: each compiles in a private ``.build_*`` folder inside the cache
 folder and renames the library onto the entry (:func:`os.replace`, atomic), so no process
-ever loads a half-written file; two builders of one entry both end with a valid library.  An
-entry that cannot be loaded (truncated, corrupt) is rebuilt over.  Only the toolbox's own
+ever loads a half-written file (the library is flushed to disk before it is renamed); two
+builders of one entry both end with a valid library.  An entry that cannot be loaded
+(corrupt) is rebuilt over, and so is an ELF file shorter than its headers say (truncated: the
+loader would map it and the process die of SIGBUS, so it is not loaded).  Only the toolbox's own
 names are ever replaced or removed (``dmeda cache clear --kind fmu-helpers``).
 
 ``DMEDA_FMU_HELPER_CACHE=0`` switches the cache off; then, as when the cache folder cannot be
-created or written (a read-only home, a bad ``$DMEDA_CACHE_DIR``), the library is compiled
+created or written (a read-only home, a bad ``$DMEDA_CACHE_DIR``) or a library just built
+there cannot be loaded from it (a folder on a ``noexec`` mount), the library is compiled
 into a temporary folder removed when the process exits (a debug-level log record says why).
 """
 
@@ -53,6 +56,7 @@ __all__ = [
     "cache_enabled",
     "compiler_identity",
     "entry_name",
+    "first_error",
     "load_helper",
 ]
 
@@ -102,11 +106,25 @@ def compiler_identity(cc: str) -> str:
     return f"{os.path.realpath(cc)}\n{said}"
 
 
+def _included(text: str, headers: Mapping[str, str]) -> dict[str, str]:
+    """Name -> text of the ``c/`` files *text* includes by quotes, and of those they include."""
+    found: dict[str, str] = {}
+    todo = _INCLUDE.findall(text)
+    while todo:
+        name = todo.pop()
+        if name in found or name in headers:
+            continue
+        beside = _C_DIR / name  # a quoted include found beside the source
+        found[name] = beside.read_text(encoding="utf-8") if beside.is_file() else ""
+        todo += _INCLUDE.findall(found[name])
+    return found
+
+
 def _key(cc: str, source: str, text: str, headers: Mapping[str, str]) -> str:
     parts = [source, text]
-    for name in sorted(set(_INCLUDE.findall(text)) - set(headers)):
-        beside = _C_DIR / name  # a quoted include found beside the source
-        parts += [name, beside.read_text(encoding="utf-8") if beside.is_file() else ""]
+    included = _included(text, headers)
+    for name in sorted(included):
+        parts += [name, included[name]]
     for name in sorted(headers):
         parts += [name, headers[name]]
     parts += [compiler_identity(cc), *FLAGS]
@@ -148,18 +166,49 @@ def _compile(
     except (OSError, subprocess.TimeoutExpired) as exc:
         return f"the C compiler could not be run ({exc})"
     if proc.returncode != 0:
-        said = proc.stderr.replace(f"{folder}{os.sep}", "").strip()  # the headers by name alone
-        first = next((line for line in said.splitlines() if "error" in line), said)
+        said = f"{proc.stderr}\n{proc.stdout}".replace(f"{folder}{os.sep}", "")  # headers by name alone
+        first = first_error(said) or f"it printed nothing (exit {proc.returncode})"
         return f"compiling {what} failed: {first[:200]}"
     return None
 
 
+def first_error(said: str) -> str:
+    """The compiler's first error line, on one line ('' when it printed nothing).
+
+    For a failed link, the linker's own message before collect2's summary ("ld returned 1 exit
+    status" says nothing of the cause); with no line naming an error, the first line printed (cut at 300 characters).
+
+    Parameters
+    ----------
+    said : str
+        What the compiler printed (standard error, then output).
+
+    Returns
+    -------
+    str
+        One line, stripped.
+    """
+    lines = [ln.strip() for ln in said.splitlines() if ln.strip()]
+    for k, line in enumerate(lines):
+        if "error" in line:
+            if line.startswith("collect2:") and k > 0:
+                return f"{lines[k - 1]} ({line})"
+            return line
+    return lines[0][:300] if lines else ""
+
+
 def _temporary(cc: str, source: str, what: str, headers: Mapping[str, str]) -> Any:
     """Compile into a temporary folder removed at exit (no cache), load; the library or why not."""
-    folder = Path(tempfile.mkdtemp(prefix=f"dmeda_{Path(source).stem}_"))
+    try:
+        folder = Path(tempfile.mkdtemp(prefix=f"dmeda_{Path(source).stem}_"))
+    except OSError as exc:  # a full or unwritable temp folder: the caller's Python fallback runs
+        return f"compiling {what} failed: no temporary folder ({exc})"
     atexit.register(shutil.rmtree, folder, True)
     out = folder / f"{Path(source).stem}.so"
-    error = _compile(cc, source, what, folder, out, headers)
+    try:
+        error = _compile(cc, source, what, folder, out, headers)
+    except OSError as exc:  # a header could not be written
+        return f"compiling {what} failed: {exc}"
     return error if error is not None else _load(out, what)
 
 
@@ -168,6 +217,46 @@ def _load(path: Path, what: str) -> Any:
         return ctypes.CDLL(str(path))
     except OSError as exc:
         return f"loading {what} failed: {exc}"
+
+
+def _flush(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _truncated(path: Path) -> bool:
+    """Whether *path* is an ELF file shorter than its headers say (other formats: False).
+
+    The dynamic loader maps such a file and faults (SIGBUS) reading the part that is missing,
+    where a corrupt header only fails the load.
+    """
+    try:
+        with open(path, "rb") as f:
+            data = f.read(1 << 16)
+            size = os.fstat(f.fileno()).st_size
+    except OSError:
+        return False  # the load says why
+    if data[:4] != b"\x7fELF" or len(data) < 6:
+        return False
+    wide, order = data[4] == 2, "<" if data[5] == 1 else ">"
+    head = order + ("16xHHIQQQIHHHHHH" if wide else "16xHHIIIIIHHHHHH")
+    if len(data) < struct.calcsize(head):
+        return True
+    _, _, _, _, phoff, shoff, _, _, phsize, phnum, shsize, shnum, _ = struct.unpack_from(head, data)
+    end = max(phoff + phsize * phnum, shoff + shsize * shnum)
+    if phoff + phsize * phnum > len(data):
+        return end > size  # program headers beyond what was read: a loader's file, not ours
+    entry = order + ("4xIQ16xQ" if wide else "II8xI")  # p_offset and p_filesz of each header
+    try:
+        for k in range(phnum):
+            offset, filesz = struct.unpack_from(entry, data, phoff + k * phsize)[-2:]
+            end = max(end, offset + filesz)
+    except struct.error:  # headers smaller than a header: corrupt, rebuilt
+        return True
+    return size < end
 
 
 class _Unwritable(Exception):
@@ -188,6 +277,7 @@ def _build_entry(cc: str, source: str, what: str, target: Path, headers: Mapping
         if error is not None:
             return error
         try:
+            _flush(build / target.name)  # on disk before its name is (no truncated entry after a crash)
             os.replace(build / target.name, target)
         except OSError as exc:
             raise _Unwritable(str(exc)) from exc
@@ -203,10 +293,12 @@ def _cached(cc: str, source: str, what: str, headers: Mapping[str, str]) -> Any:
     except (ConfigError, OSError) as exc:
         _LOG.debug("fmu helper cache unusable (%s): compiling %s into a temporary folder", exc, what)
         return _temporary(cc, source, what, headers)
-    if target.is_file():
+    if target.is_file() and _truncated(target):  # loading it would fault (SIGBUS), not fail
+        _LOG.debug("cached %s is shorter than its ELF headers say: rebuilding it", target)
+    elif target.is_file():
         try:
             return ctypes.CDLL(str(target))
-        except OSError as exc:  # truncated or corrupt: rebuilt over
+        except OSError as exc:  # corrupt: rebuilt over
             _LOG.debug("cached %s cannot be loaded (%s): rebuilding it", target, exc)
     try:
         error = _build_entry(cc, source, what, target, headers)
@@ -215,7 +307,13 @@ def _cached(cc: str, source: str, what: str, headers: Mapping[str, str]) -> Any:
             "fmu helper cache %s not writable (%s): compiling into a temporary folder", target.parent, exc
         )
         return _temporary(cc, source, what, headers)
-    return error if error is not None else _load(target, what)
+    if error is not None:
+        return error
+    lib = _load(target, what)
+    if isinstance(lib, str):  # built, but no library loads from there (a cache on a noexec mount)
+        _LOG.debug("%s: compiling into a temporary folder", lib)
+        return _temporary(cc, source, what, headers)
+    return lib
 
 
 def load_helper(cc: str, source: str, what: str, headers: Mapping[str, str] | None = None) -> Any:

@@ -24,16 +24,19 @@ out.ssp``) writes ``SystemStructure.ssd`` and the FMUs under ``resources/``:
 
 The prefixes are the standard's (``ssd``, ``ssc``, ``ssv``): libcosim matches them
 literally. The archive is written to a temporary file beside the target and renamed
-(:func:`dmeda_ctrl.io.atomic_path`); the target is checked first
-(:func:`dmeda_ctrl.io.check_output_file`: not a folder, not one of the FMUs).
+(:func:`dmeda_ctrl.io.atomic_path`); the target is checked first (:func:`check_ssp_name`:
+it ends in ``.ssp``; :func:`dmeda_ctrl.io.check_output_file`: not a folder, not one of the
+FMUs).
 
 The conversion blocks an SSP import put in a connection (:mod:`.ssp_units`) are written as
 that connection: a unit conversion plainly (the connectors' units give it again on
 re-import; flat, where only a system connector had the unit, as the connection's
 ``ssc:LinearTransformation``), a linear transformation with its ``ssc:LinearTransformation``.
 Refused (one-line :class:`~dmeda_ctrl.errors.FMUInputError`): native and signal blocks (no
-FMU to put in the archive: export them as FMUs first), array values (SSP 1.0 has none), and
-an FMU run through the interface a re-import would not choose (SSP does not name it).
+FMU to put in the archive: export them as FMUs first), array values (SSP 1.0 has none),
+integers beyond 32 bits (its ``ssv:Integer``), text with a character XML 1.0 cannot hold
+(a control character), and an FMU run through the interface a
+re-import would not choose (SSP does not name it).
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+import re
 import zipfile
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field, fields
@@ -59,7 +63,7 @@ from .ssp_nested import SspConnector, SspSystem, check_structure, connector_valu
 from .ssp_values import NAMESPACES
 from .units import parse_unit
 
-__all__ = ["write_ssp", "ssd_text", "MASTER_ANNOTATION", "OSP_NAMESPACE", "DMEDA_NAMESPACE"]
+__all__ = ["write_ssp", "ssd_text", "check_ssp_name", "MASTER_ANNOTATION", "OSP_NAMESPACE", "DMEDA_NAMESPACE"]
 
 #: Namespace of the Open Simulation Platform's SSP annotations (libcosim's fixed step).
 OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
@@ -103,8 +107,26 @@ class _Parts:
         return used
 
 
+#: A character XML 1.0 cannot hold, escaped or not (the control characters but tab, LF, CR).
+_NOT_XML = re.compile("[^\t\n\r\x20-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
+
+
+def _xml_text(text: str, what: str) -> str:
+    """*text*, refused when it holds a character XML 1.0 cannot hold (the SSD would not parse)."""
+    bad = _NOT_XML.search(text)
+    if bad is not None:
+        raise FMUInputError(
+            f"SSP export: {what} {text!r} holds the character {bad.group()!r}, which XML 1.0 cannot hold"
+        )
+    return text
+
+
 def _attrs(**kw: Any) -> str:
-    return "".join(f" {k}={quoteattr(str(v))}" for k, v in kw.items() if v is not None)
+    return "".join(f" {k}={quoteattr(_xml_text(str(v), k))}" for k, v in kw.items() if v is not None)
+
+
+#: The values of an ``ssv:Integer`` (``xs:int``).
+_INT_RANGE = (-(2**31), 2**31 - 1)
 
 
 def _typed(value: Any, what: str) -> str:
@@ -112,13 +134,18 @@ def _typed(value: Any, what: str) -> str:
     if isinstance(value, (bool, np.bool_)):
         return f'<ssv:Boolean value="{str(bool(value)).lower()}"/>'
     if isinstance(value, numbers.Integral):
+        if not _INT_RANGE[0] <= int(value) <= _INT_RANGE[1]:
+            raise FMUInputError(
+                f"SSP export: {what}: the integer {int(value)} is outside the range of SSP 1.0's "
+                f"ssv:Integer (32 bits, {_INT_RANGE[0]} to {_INT_RANGE[1]})"
+            )
         return f'<ssv:Integer value="{int(value)}"/>'
     if isinstance(value, numbers.Real):
         if not math.isfinite(value):
             raise FMUInputError(f"SSP export: {what}: the value {value!r} is not finite")
         return f'<ssv:Real value="{float(value)!r}"/>'
     if isinstance(value, str):
-        return f"<ssv:String{_attrs(value=value)}/>"
+        return f"<ssv:String value={quoteattr(_xml_text(value, f'{what}: the string'))}/>"
     raise FMUInputError(f"SSP export: {what}: {value!r} has no SSP 1.0 form (scalars only, no arrays)")
 
 
@@ -333,7 +360,9 @@ def _component(
     head = f'<ssd:Component{_attrs(name=name)} type="application/x-fmu-sharedlibrary"{_attrs(source=source)}>'
     connectors = _connectors(block, parts.declared, parts.extra.get(block.name, ()))
     bindings = _bindings(block.name, values, name)
-    return [head, "<ssd:Connectors>", *connectors, "</ssd:Connectors>", *bindings, "</ssd:Component>"]
+    if connectors:  # the schema wants an ssd:Connectors to hold one at least
+        connectors = ["<ssd:Connectors>", *connectors, "</ssd:Connectors>"]
+    return [head, *connectors, *bindings, "</ssd:Component>"]
 
 
 def _system_connector(c: SspConnector) -> str:
@@ -392,7 +421,8 @@ def _flat_system(system: Any, name: str, parts: _Parts) -> list[str]:
     lines = [f"<ssd:System{_attrs(name=name)}><ssd:Elements>"]
     for inst, b in blocks.items():
         lines += _component(inst, b, parts.resources[inst], parts.values[inst], parts)
-    lines.append("</ssd:Elements><ssd:Connections>")
+    lines.append("</ssd:Elements>")
+    conns: list[str] = []
     kinds = {f"{inst}.{n}": k for inst, b in blocks.items() for n, k in _connector_names(b).items()}
     united = {
         e
@@ -409,8 +439,10 @@ def _flat_system(system: Any, name: str, parts: _Parts) -> list[str]:
         if kind == "unit" and {source, target} <= united:
             linear = None  # the units written give the conversion again
         (si, _, sv), (ti, _, tv) = source.partition("."), target.partition(".")
-        lines.append(_connection_xml(si, sv, ti, tv, _linear_xml(linear)))
-    lines.append("</ssd:Connections></ssd:System>")
+        conns.append(_connection_xml(si, sv, ti, tv, _linear_xml(linear)))
+    if conns:  # the schema wants an ssd:Connections to hold one at least
+        lines += ["<ssd:Connections>", *conns, "</ssd:Connections>"]
+    lines.append("</ssd:System>")
     return lines
 
 
@@ -477,6 +509,32 @@ def ssd_text(
     return "\n".join(lines) + "\n"
 
 
+def check_ssp_name(path: str | os.PathLike[str]) -> Path:
+    """Refuse an archive name that does not end in ``.ssp``.
+
+    Parameters
+    ----------
+    path : path
+        The archive to write.
+
+    Returns
+    -------
+    Path
+        *path*.
+
+    Raises
+    ------
+    FMUInputError
+        Another suffix: an importer takes a ``.ssd`` for the XML file itself (and a ``.toml``
+        for a system file), so the archive would not be read again, and the name may be the
+        system file the user wrote.
+    """
+    target = Path(path)
+    if target.suffix.lower() != ".ssp":
+        raise FMUInputError(f"SSP archive name must end in .ssp, got {target.name!r}")
+    return target
+
+
 def write_ssp(
     system: Any,
     path: str | os.PathLike[str],
@@ -512,11 +570,12 @@ def write_ssp(
     Raises
     ------
     FMUInputError
-        A block that is not an FMU, a value SSP cannot hold, an interface an importer
+        A name not ending in ``.ssp``, a block that is not an FMU, a value SSP cannot hold, an interface an importer
         would not choose; nested: a system changed since it was read (an FMU or connection
         added or removed), or a bound system connector whose variables were given values one
         binding cannot give.
     """
+    check_ssp_name(path)
     blocks = _fmu_blocks(system)
     resources = _resources(blocks)
     target = check_output_file(
