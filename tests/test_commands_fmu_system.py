@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
@@ -118,3 +119,28 @@ def test_a_csv_is_written_while_stepping_and_equals_the_after_run_writer(cli, tm
     assert list(columns)[:2] == ["time", "plant.x"] and columns["time"].size == 601
     assert csv.read_bytes() == csv_bytes(columns)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.csv", "r.npz", "robot.fmu", "sys.toml"]
+
+
+def test_a_discarded_step_names_no_file_in_the_json_and_writes_none(tmp_path, monkeypatch, capsys):
+    """An FMU that discards a step: exit 1, no file, and the JSON says so (null, not the paths)."""
+    from dmeda_ctrl.cli import main
+    from dmeda_ctrl.fmu.system import System
+
+    real_run = System.run
+
+    def run_then_discard(self, duration, step, start_time=0.0, csv=None):
+        res = real_run(self, duration, step, start_time=start_time)  # nothing streamed
+        stop = {"kind": "discard", "instance": "plant", "t": 0.1, "message": "plant discarded"}
+        return dataclasses.replace(res, stopped=stop)
+
+    monkeypatch.setattr(System, "run", run_then_discard)
+    toml = _robot_system(tmp_path)
+    outs = {"--csv": tmp_path / "r.npz", "--plot": tmp_path / "p.svg", "--out": tmp_path / "o"}
+    outs["--export-ssp"] = tmp_path / "s.ssp"
+    args = ["fmu", "cosim", "--system", toml, "--json"] + [str(x) for kv in outs.items() for x in kv]
+    before = sorted(p.name for p in tmp_path.iterdir())
+    code, seen = main(args), capsys.readouterr()
+    assert code == 1, seen.err
+    payload = json.loads(seen.out)
+    assert [payload[k] for k in ("csv", "plot", "out", "ssp")] == [None] * 4
+    assert sorted(p.name for p in tmp_path.iterdir()) == before

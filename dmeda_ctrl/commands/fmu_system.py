@@ -216,13 +216,12 @@ def run_system(args: argparse.Namespace, config: Any) -> int:
             system.to_ssp(
                 args.export_ssp, duration, step, start_time, nested=False if args.export_ssp_flat else None
             )
+    # a discarded step writes no file: the payload names none (null), not the paths asked for
+    files = {"csv": args.csv, "plot": args.plot, "out": args.out, "ssp": args.export_ssp}
     payload = {
         "system": args.system,
         **res.to_dict(),
-        "csv": args.csv,
-        "plot": args.plot,
-        "out": args.out,
-        "ssp": args.export_ssp,
+        **{k: None if discarded else v for k, v in files.items()},
     }
     if not discarded:
         _write_outputs(args, res, units, csv_written=streamed is not None)
