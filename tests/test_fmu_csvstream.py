@@ -249,9 +249,8 @@ def test_rows_said_ready_after_close_or_abort_are_refused(tmp_path, writer):
     assert (tmp_path / "r.csv").read_bytes() == csvwrite.csv_bytes({k: v[:20] for k, v in full.items()})
 
 
-def test_a_failed_write_at_close_removes_the_file_and_frees_the_writer_once(tmp_path, monkeypatch):
-    """The closing thread's own write fails (after the writer's): an OSError, no file, and the
-    compiled writer's handle freed once although the stream counts as closed (no abort follows)."""
+def _count_frees(monkeypatch) -> list[int]:
+    """The handles the compiled writer's free is called with, from now on (the library required)."""
     lib = csvwrite._library()
     if isinstance(lib, str):
         pytest.fail(f"the compiled CSV formatter is unavailable: {lib}")
@@ -261,13 +260,21 @@ def test_a_failed_write_at_close_removes_the_file_and_frees_the_writer_once(tmp_
         freed.append(handle)
         real_free(handle)
 
+    monkeypatch.setattr(lib, "dmeda_csv_stream_free", counted_free)
+    return freed
+
+
+def test_a_failed_write_at_close_removes_the_file_and_frees_the_writer_once(tmp_path, monkeypatch):
+    """The closing thread's own write fails (after the writer's): an OSError, no file, and the
+    compiled writer's handle freed once although the stream counts as closed (no abort follows)."""
+    freed = _count_frees(monkeypatch)
+
     def failing_write_all(fd, data):  # the header (the constructor's) goes through, the rest not
         if os.fstat(fd).st_size:
             raise OSError(28, "No space left on device")
         return real_write_all(fd, data)
 
     real_write_all = csvstream._write_all
-    monkeypatch.setattr(lib, "dmeda_csv_stream_free", counted_free)
     monkeypatch.setattr(csvstream, "_write_all", failing_write_all)
     columns = {f"c{j}": np.arange(1000.0) + j for j in range(64)}  # 256 rows are split at close
     with (
@@ -317,19 +324,11 @@ def test_a_failed_rename_or_close_at_close_frees_the_writer_and_closes_the_file_
     could close another thread's file of the same number); either way no file is left."""
     import dmeda_ctrl.io.files as files
 
-    lib = csvwrite._library()
-    if isinstance(lib, str):
-        pytest.fail(f"the compiled CSV formatter is unavailable: {lib}")
-    real_free, freed = lib.dmeda_csv_stream_free, []
-
-    def counted_free(handle):
-        freed.append(handle)
-        real_free(handle)
+    freed = _count_frees(monkeypatch)
 
     def refused(tmp, target):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(lib, "dmeda_csv_stream_free", counted_free)
     columns = {"time": np.arange(100.0), "x": np.zeros(100)}
     with monkeypatch.context() as m:
         m.setattr(files, "_replace", refused)
