@@ -134,13 +134,31 @@ def test_a_discarded_step_names_no_file_in_the_json_and_writes_none(tmp_path, mo
         return dataclasses.replace(res, stopped=stop)
 
     monkeypatch.setattr(System, "run", run_then_discard)
-    toml = _robot_system(tmp_path)
+    (tmp_path / "robot.fmu").write_bytes(cache.plant_fmu(2).read_bytes())  # FMUs only: --export-ssp applies
+    toml = tmp_path / "plant.toml"
+    toml.write_text('[fmus]\nplant = "robot.fmu"\n[simulation]\nstep = 1e-3\nduration = 0.05\n')
     outs = {"--csv": tmp_path / "r.npz", "--plot": tmp_path / "p.svg", "--out": tmp_path / "o"}
     outs["--export-ssp"] = tmp_path / "s.ssp"
-    args = ["fmu", "cosim", "--system", toml, "--json"] + [str(x) for kv in outs.items() for x in kv]
+    args = ["fmu", "cosim", "--system", str(toml), "--json"] + [str(x) for kv in outs.items() for x in kv]
     before = sorted(p.name for p in tmp_path.iterdir())
     code, seen = main(args), capsys.readouterr()
     assert code == 1, seen.err
     payload = json.loads(seen.out)
     assert [payload[k] for k in ("csv", "plot", "out", "ssp")] == [None] * 4
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_an_export_the_system_cannot_make_is_refused_before_the_run(tmp_path, monkeypatch, capsys):
+    """--export-ssp of a system with a native block: exit 2 before any step (it was refused after
+    the whole run), and nothing written."""
+    from dmeda_ctrl.cli import main
+    from dmeda_ctrl.fmu.system import System
+
+    runs = []
+    monkeypatch.setattr(System, "run", lambda self, *a, **k: runs.append(a))
+    toml = _robot_system(tmp_path)  # the controller is a native block: not in an SSP archive
+    before = sorted(p.name for p in tmp_path.iterdir())
+    code = main(["fmu", "cosim", "--system", toml, "--export-ssp", str(tmp_path / "s.ssp")])
+    assert code == 2 and runs == []
+    assert "ctrl" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == before

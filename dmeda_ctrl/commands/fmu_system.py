@@ -178,7 +178,7 @@ def run_system(args: argparse.Namespace, config: Any) -> int:
         Exit status: 0, or 1 when an FMU discarded a step.
     """
     from ..fmu.results import result_format
-    from ..fmu.ssp_export import check_ssp_name
+    from ..fmu.ssp_export import check_ssp_export, check_ssp_name
     from ..fmu.systemfile import load_system
 
     if args.fmu:
@@ -210,12 +210,13 @@ def run_system(args: argparse.Namespace, config: Any) -> int:
         units = _units(system) if args.plot or args.out else {}
         start_time = float(defaults.get("start_time", 0.0))
         streamed = args.csv if args.csv and result_format(args.csv) == "csv" else None
+        nested = False if args.export_ssp_flat else None
+        if args.export_ssp:  # what the export would refuse, refused before the run
+            check_ssp_export(system, args.export_ssp, duration, step, start_time, nested=nested)
         res = system.run(duration, step, start_time=start_time, csv=streamed)  # .csv: while stepping
         discarded = res.stopped is not None and res.stopped["kind"] == "discard"
         if args.export_ssp and not discarded:
-            system.to_ssp(
-                args.export_ssp, duration, step, start_time, nested=False if args.export_ssp_flat else None
-            )
+            system.to_ssp(args.export_ssp, duration, step, start_time, nested=nested)
     # a discarded step writes no file: the payload names none (null), not the paths asked for
     files = {"csv": args.csv, "plot": args.plot, "out": args.out, "ssp": args.export_ssp}
     payload = {

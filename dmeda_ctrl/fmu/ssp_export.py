@@ -63,7 +63,15 @@ from .ssp_nested import SspConnector, SspSystem, check_structure, connector_valu
 from .ssp_values import NAMESPACES
 from .units import parse_unit
 
-__all__ = ["write_ssp", "ssd_text", "check_ssp_name", "MASTER_ANNOTATION", "OSP_NAMESPACE", "DMEDA_NAMESPACE"]
+__all__ = [
+    "write_ssp",
+    "check_ssp_export",
+    "ssd_text",
+    "check_ssp_name",
+    "MASTER_ANNOTATION",
+    "OSP_NAMESPACE",
+    "DMEDA_NAMESPACE",
+]
 
 #: Namespace of the Open Simulation Platform's SSP annotations (libcosim's fixed step).
 OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
@@ -575,23 +583,56 @@ def write_ssp(
         added or removed), or a bound system connector whose variables were given values one
         binding cannot give.
     """
-    check_ssp_name(path)
-    blocks = _fmu_blocks(system)
-    resources = _resources(blocks)
-    target = check_output_file(
-        path, "SSP archive", inputs={f"FMU {inst}": src for inst, (_, src) in resources.items()}
-    )
-    text = ssd_text(
-        system,
-        {k: m for k, (m, _) in resources.items()},
-        duration,
-        step,
-        start_time,
-        target.stem or "system",
-        nested,
-    )
+    target, text, resources = _prepared(system, path, duration, step, start_time, nested)
     with atomic_path(target) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("SystemStructure.ssd", text)
         for member, src in sorted(set(resources.values())):
             zf.write(src, member)
     return target
+
+
+def check_ssp_export(
+    system: Any,
+    path: str | os.PathLike[str],
+    duration: float | None = None,
+    step: float | None = None,
+    start_time: float = 0.0,
+    nested: bool | None = None,
+) -> Path:
+    """Everything :func:`write_ssp` refuses, checked without writing (before a run, say).
+
+    Parameters
+    ----------
+    system, path, duration, step, start_time, nested
+        As for :func:`write_ssp`.
+
+    Returns
+    -------
+    Path
+        The archive's path, as :func:`write_ssp` would write it.
+
+    Raises
+    ------
+    FMUInputError
+        What :func:`write_ssp` would raise before writing.
+    """
+    return _prepared(system, path, duration, step, start_time, nested)[0]
+
+
+def _prepared(
+    system: Any,
+    path: str | os.PathLike[str],
+    duration: float | None,
+    step: float | None,
+    start_time: float,
+    nested: bool | None,
+) -> tuple[Path, str, dict[str, tuple[str, Path]]]:
+    """The checked target, the SSD text and the resources of :func:`write_ssp`."""
+    check_ssp_name(path)
+    resources = _resources(_fmu_blocks(system))
+    target = check_output_file(
+        path, "SSP archive", inputs={f"FMU {inst}": src for inst, (_, src) in resources.items()}
+    )
+    members = {k: m for k, (m, _) in resources.items()}
+    text = ssd_text(system, members, duration, step, start_time, target.stem or "system", nested)
+    return target, text, resources
