@@ -381,3 +381,24 @@ def test_a_name_at_the_file_system_limit_is_writable(tmp_path):
     assert (tmp_path / ("d" * 255) / "a.txt").is_file()
     with pytest.raises(OutputPathError, match="File name too long"):
         atomic_write_text(tmp_path / ("e" * 256), "x")
+
+
+def test_open_temporary_empties_a_temporary_that_holds_an_earlier_write(tmp_path):
+    """Opened without truncation: a new temporary is written as it is, one that holds an earlier
+    write (a staged output written again) is emptied first."""
+    from dmeda_ctrl.io import open_temporary, open_temporary_fd
+
+    path = tmp_path / "out.bin"
+    with OutputFiles({"--out": path}):
+        for data in (b"a longer first write\n", b"short\n"):
+            with atomic_path(path) as tmp, open_temporary(tmp) as fh:
+                fh.write(data)
+    assert path.read_bytes() == b"short\n" and list(tmp_path.iterdir()) == [path]
+    held = tmp_path / "held.tmp"
+    held.write_bytes(b"earlier")
+    fd = open_temporary_fd(held)
+    try:
+        assert os.fstat(fd).st_size == 0 and os.write(fd, b"x") == 1
+    finally:
+        os.close(fd)
+    assert held.read_bytes() == b"x"

@@ -26,10 +26,10 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.errors import DivergenceError
-from dmeda_ctrl.io import atomic_path
+from dmeda_ctrl.io import atomic_path, open_temporary_fd
 
 from . import csvwrite
-from .csvwrite import CHUNK_BYTES, _Blocks, _emptied, _prepared, _quoted_name, _refuse_nonfinite
+from .csvwrite import CHUNK_BYTES, _Blocks, _prepared, _quoted_name, _refuse_nonfinite
 
 __all__ = ["CSVStream", "WRITER_BLOCK_BYTES"]
 
@@ -135,8 +135,7 @@ class CSVStream:
         tmp = self._target.__enter__()
         self._fd = -1
         try:
-            self._fd = os.open(tmp, os.O_WRONLY)  # a new, empty temporary is not truncated
-            _emptied(self._fd)
+            self._fd = open_temporary_fd(tmp)
             header = (",".join(_quoted_name(k) for k in self.names) + "\n").encode()
             self.stats["bytes"] = _write_all(self._fd, header)
             lib = csvwrite._library()

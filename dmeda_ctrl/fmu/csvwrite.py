@@ -303,18 +303,6 @@ def _python_rows(names: list[str], arrays: list[np.ndarray], r0: int, r1: int, r
     return "\n".join([fmt % row for row in zip(*lists)]) + "\n"
 
 
-def _emptied(fd: int) -> int:
-    """*fd* of an :func:`~dmeda_ctrl.io.atomic_path` temporary, emptied only if it is not empty.
-
-    A new temporary is empty: it is not truncated (ext4 writes a file truncated on open out when
-    it is closed, about 0.1 ms a megabyte: auto_da_alloc).  A staged one (a declared output of
-    :class:`~dmeda_ctrl.io.OutputFiles`) is the same file at each write and may hold an earlier one.
-    """
-    if os.fstat(fd).st_size:
-        os.ftruncate(fd, 0)
-    return fd
-
-
 def _quoted_name(name: str) -> str:
     return '"' + name.replace('"', '""') + '"' if any(c in name for c in ',"\n\r') else name
 

@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 
 from dmeda_ctrl.errors import DivergenceError, FMUInputError, SimulationError
-from dmeda_ctrl.io import atomic_path
+from dmeda_ctrl.io import atomic_path, open_temporary
 
-from .csvwrite import _emptied, csv_bytes, csv_chunks
+from .csvwrite import csv_bytes, csv_chunks
 from .values import flat_columns
 
 __all__ = [
@@ -247,9 +247,7 @@ def write_columns(path: str | os.PathLike[str], columns: Mapping[str, Any]) -> N
     """
     fmt = result_format(path)
     if fmt == "csv":
-        # "r+b": a new, empty temporary is not truncated (csvwrite._emptied)
-        with atomic_path(path) as tmp, open(tmp, "r+b") as fh:
-            _emptied(fh.fileno())
+        with atomic_path(path) as tmp, open_temporary(tmp) as fh:
             for piece in csv_chunks(columns):  # a non-finite value raises: the temporary goes
                 fh.write(piece)
         return
@@ -257,8 +255,7 @@ def write_columns(path: str | os.PathLike[str], columns: Mapping[str, Any]) -> N
     require_finite_columns(arrays)
     if fmt == "mat":
         arrays = _mat_variables(arrays)
-    with atomic_path(path) as tmp, open(tmp, "r+b") as fh:  # not truncated, as above
-        _emptied(fh.fileno())
+    with atomic_path(path) as tmp, open_temporary(tmp) as fh:
         if fmt == "npz":
             np.savez(fh, **arrays)
         else:

@@ -40,7 +40,15 @@ JSON
 Error messages name the user's path, never a temporary one.
 """
 
-from .files import OutputFiles, atomic_path, atomic_write_bytes, atomic_write_text, check_output_file
+from .files import (
+    OutputFiles,
+    atomic_path,
+    atomic_write_bytes,
+    atomic_write_text,
+    check_output_file,
+    open_temporary,
+    open_temporary_fd,
+)
 from .folders import OUTPUT_MARKER, atomic_directory, check_output_directory, output_directory
 from .inputs import loads_json, read_bytes_file, read_json_file, read_text_file
 from .jsonio import JSON_SCHEMA, dumps_json, to_jsonable, versions
@@ -54,6 +62,8 @@ __all__ = [
     "atomic_write_text",
     "atomic_write_bytes",
     "atomic_path",
+    "open_temporary",
+    "open_temporary_fd",
     "atomic_directory",
     "OUTPUT_MARKER",
     "check_output_directory",

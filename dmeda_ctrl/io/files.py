@@ -15,7 +15,7 @@ import os
 import stat
 from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 from ..errors import OutputPathError
 from .temporaries import (
@@ -26,7 +26,15 @@ from .temporaries import (
     _replace,
 )
 
-__all__ = ["check_output_file", "OutputFiles", "atomic_path", "atomic_write_bytes", "atomic_write_text"]
+__all__ = [
+    "check_output_file",
+    "OutputFiles",
+    "atomic_path",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "open_temporary",
+    "open_temporary_fd",
+]
 
 _PathLike = str | os.PathLike[str]
 
@@ -308,6 +316,49 @@ def atomic_path(path: _PathLike, suffix: str | None = None) -> Iterator[Path]:
             tmp.unlink()
         if not done:
             _remove_created(created)
+
+
+def open_temporary_fd(tmp: _PathLike) -> int:
+    """A descriptor of an :func:`atomic_path` temporary open for writing, emptied only if not empty.
+
+    A new temporary is empty and is not truncated: ext4 writes a file that was truncated on open
+    out when it is closed (``auto_da_alloc``), about 0.1 ms a megabyte.  A staged one (a declared
+    output of :class:`OutputFiles`) is the same file at each write and may hold an earlier one.
+
+    Parameters
+    ----------
+    tmp : path-like
+        The temporary (it exists: :func:`atomic_path` made it).
+
+    Returns
+    -------
+    int
+        A descriptor open for writing at offset 0 of the empty file; the caller closes it.
+    """
+    fd = os.open(tmp, os.O_WRONLY)
+    try:
+        if os.fstat(fd).st_size:
+            os.ftruncate(fd, 0)
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
+
+
+def open_temporary(tmp: _PathLike) -> BinaryIO:
+    """An :func:`atomic_path` temporary open for binary writing (:func:`open_temporary_fd`).
+
+    Parameters
+    ----------
+    tmp : path-like
+        The temporary.
+
+    Returns
+    -------
+    BinaryIO
+        The file, empty, to be closed by the caller (a ``with`` block).
+    """
+    return os.fdopen(open_temporary_fd(tmp), "wb")
 
 
 def atomic_write_bytes(path: _PathLike, data: bytes) -> Path:
