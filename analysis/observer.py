@@ -40,11 +40,9 @@ import numpy as np
 from dmeda_ctrl.config import ESOGains, default_config
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.limits import check_limit
-from dmeda_ctrl.models.discrete import schur_stable
 from dmeda_ctrl.models.eso import ESODesign, design_eso
-from dmeda_ctrl.options import require_positive
 
-from .observer_order import ObserverAnalysis, analyse_design
+from .observer_order import ObserverAnalysis, analyse_design, forward_euler_check
 from .square_wave import SquareWaveError, SquareWaveSpec, square_wave_error_eso, square_wave_error_linear
 
 __all__ = [
@@ -300,12 +298,10 @@ def _analyse_order2(
     info = control.step_info(gd, SettlingTimeThreshold=0.02)
     radius = None
     if sample_time is not None:
-        ts = require_positive("sample_time", sample_time)
-        ad = np.eye(2) + ts * np.array([[-b1, 1.0], [-b2, 0.0]])
-        radius = float(np.abs(np.linalg.eigvals(ad)).max())
-        if not schur_stable(ad):  # the exact verdict: the eigenvalues' moduli round near |z| = 1
+        radius, unstable = forward_euler_check(np.array([[-b1, 1.0], [-b2, 0.0]]), sample_time)
+        if unstable:
             stable = False
-            notes.append(f"forward-Euler ESO with T={ts:g} s is unstable (|z|max={radius:.4g})")
+            notes.append(unstable)
     slow = float(np.max(poles.real))
     return ObserverAnalysis(
         gains=gains,

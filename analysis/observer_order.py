@@ -26,7 +26,7 @@ from dmeda_ctrl.options import require_positive
 
 from .square_wave import SquareWaveError, square_wave_error_eso
 
-__all__ = ["ObserverAnalysis", "analyse_design"]
+__all__ = ["ObserverAnalysis", "analyse_design", "forward_euler_check"]
 
 
 @dataclass(frozen=True)
@@ -152,6 +152,32 @@ def _h2_norm(sys: Any) -> float:
     return float(math.sqrt(max(float((C @ gram @ C.T).item()), 0.0)))
 
 
+def forward_euler_check(a: np.ndarray, sample_time: float) -> tuple[float, str | None]:
+    """The forward-Euler ESO ``I + T A``: its largest pole modulus and, if unstable, the note.
+
+    The verdict is the exact Schur–Cohn test (:func:`~dmeda_ctrl.models.discrete.schur_stable`):
+    the eigenvalues' moduli round to either side of 1 near ``|z| = 1``.
+
+    Parameters
+    ----------
+    a : ndarray (n, n)
+        The continuous observer's error matrix.
+    sample_time : float
+        T [s], positive.
+
+    Returns
+    -------
+    (float, str or None)
+        The largest ``|z|`` (reported), and the note of an unstable observer or None.
+    """
+    ts = require_positive("sample_time", sample_time)
+    ad = np.eye(a.shape[0]) + ts * np.asarray(a, dtype=float)
+    radius = float(np.abs(np.linalg.eigvals(ad)).max())
+    if schur_stable(ad):
+        return radius, None
+    return radius, f"forward-Euler ESO with T={ts:g} s is unstable (|z|max={radius:.4g})"
+
+
 def analyse_design(
     design: ESODesign, sample_time: float | None = None, square_wave: Any = None
 ) -> ObserverAnalysis:
@@ -196,12 +222,10 @@ def analyse_design(
         analytic = design.bandwidth * math.sqrt(10.0 ** (3.0 / (10.0 * n)) - 1.0)
     radius = None
     if sample_time is not None:
-        ts = require_positive("sample_time", sample_time)
-        ad = np.eye(n) + ts * design.matrices()[0]
-        radius = float(np.abs(np.linalg.eigvals(ad)).max())
-        if not schur_stable(ad):  # the exact verdict: the eigenvalues' moduli round near |z| = 1
+        radius, unstable = forward_euler_check(design.matrices()[0], sample_time)
+        if unstable:
             stable = False
-            notes.append(f"forward-Euler ESO with T={ts:g} s is unstable (|z|max={radius:.4g})")
+            notes.append(unstable)
     slow = float(np.max(poles.real))
     return ObserverAnalysis(
         gains=None,
