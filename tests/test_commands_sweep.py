@@ -78,6 +78,10 @@ def test_sweep_bad_input_exits_2_with_one_line(cli, tmp_path):
 _LONG = ["mass=normal(20,2)", "--runs", "20000", "--duration", "60"]
 
 
+def _interruptible():
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _sweep_process(tmp_path, *extra):
     """Start a long sweep in its own process group; return it once its study has started."""
     out = tmp_path / "out"
@@ -88,6 +92,9 @@ def _sweep_process(tmp_path, *extra):
         text=True,
         env=dict(os.environ, MPLBACKEND="Agg"),
         start_new_session=True,
+        # a suite started in the background (``cmd &``, nohup) ignores SIGINT, and so would the
+        # sweep it starts: the default action is restored (Python then raises KeyboardInterrupt)
+        preexec_fn=_interruptible,
     )
     deadline = time.monotonic() + 120
     while not any(".dmeda-tmp-" in p.name for p in tmp_path.iterdir()):  # the study's staging folder
