@@ -398,3 +398,74 @@ def test_a_write_that_takes_no_bytes_is_an_error_not_a_loop(monkeypatch):
     monkeypatch.setattr(csvstream.os, "write", lambda fd, data: 0)
     with pytest.raises(OSError, match="the file took no bytes"):
         csvstream._write_all(1, b"abc")
+
+
+def _os_threads() -> int:
+    return len(os.listdir("/proc/self/task"))
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="counts threads in /proc")
+def test_writer_threads_are_reused_and_at_most_four_wait(tmp_path):
+    """Ten tables at once take ten writer threads; closed, four stay parked for the next tables
+    (a table no longer costs a thread's start and join) and the rest end. Each file is exact."""
+    if csvwrite.formatter_status() != "compiled":
+        pytest.fail(f"the compiled CSV formatter is unavailable: {csvwrite.formatter_status()}")
+    full = _table(2000, seed=21)
+    full = {k: v.astype(np.float64) for k, v in full.items()}  # numeric: the compiled writer
+    want = csvwrite.csv_bytes(full)
+    for stream in [csvstream.CSVStream(tmp_path / "warm.csv", full) for _ in range(4)]:
+        stream.close(2000)  # four threads parked
+    before = _os_threads()
+    streams = [csvstream.CSVStream(tmp_path / f"r{i}.csv", full, chunk_bytes=4096) for i in range(10)]
+    for s in streams:
+        s.rows_ready(2000)
+    assert _os_threads() == before + 6  # four parked ones taken, six started
+    for s in streams:
+        s.close(2000)
+    deadline = time.monotonic() + 10
+    while _os_threads() > before and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert _os_threads() == before  # the six beyond MAX_PARKED ended
+    assert all((tmp_path / f"r{i}.csv").read_bytes() == want for i in range(10))
+    again = csvstream.CSVStream(tmp_path / "again.csv", full)
+    assert _os_threads() == before  # a parked thread took it
+    again.close(2000)
+    assert (tmp_path / "again.csv").read_bytes() == want
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
+def test_a_forked_child_leaves_the_parents_table_alone_and_streams_its_own(tmp_path, writer):
+    """A child forked while a table is open: dropping or aborting the parent's stream there
+    neither removes the parent's temporary nor waits for a writer the child does not have;
+    closing it there is refused; a table of its own is written (its writer pool starts empty)."""
+    import gc
+
+    full = _table(3000, seed=5)
+    want = csvwrite.csv_bytes(full)
+    stream = csvstream.CSVStream(tmp_path / "parent.csv", full, chunk_bytes=2000)
+    stream.rows_ready(1000)
+    pid = os.fork()
+    if pid == 0:  # the child: any failure is its exit code
+        code = 1
+        try:
+            with pytest.raises(ValueError, match="opened by process"):
+                stream.close(3000)
+            stream.abort()
+            mine = csvstream.CSVStream(tmp_path / "child.csv", full)
+            mine.rows_ready(3000)
+            mine.close(3000)
+            code = 0 if (tmp_path / "child.csv").read_bytes() == want else 2
+            del stream
+            gc.collect()
+        finally:
+            os._exit(code)
+    deadline = time.monotonic() + 60
+    while (done := os.waitpid(pid, os.WNOHANG)) == (0, 0) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    if done == (0, 0):
+        os.kill(pid, 9)
+        os.waitpid(pid, 0)
+        pytest.fail("the child hung")
+    assert os.waitstatus_to_exitcode(done[1]) == 0
+    stream.close(3000)
+    assert (tmp_path / "parent.csv").read_bytes() == want

@@ -402,3 +402,23 @@ def test_open_temporary_empties_a_temporary_that_holds_an_earlier_write(tmp_path
     finally:
         os.close(fd)
     assert held.read_bytes() == b"x"
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
+def test_a_child_forked_inside_atomic_path_that_drops_the_block_leaves_the_temporary(tmp_path):
+    """The child's copy of the open block is collected there (its generator closed): the
+    parent's temporary stays, and the parent's block still renames it into place."""
+    import gc
+
+    block = atomic_path(tmp_path / "out.txt")
+    tmp = block.__enter__()
+    tmp.write_text("parent")
+    pid = os.fork()
+    if pid == 0:
+        del block
+        gc.collect()
+        os._exit(0 if tmp.exists() else 1)
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0 and tmp.exists()
+    block.__exit__(None, None, None)
+    assert (tmp_path / "out.txt").read_text() == "parent"

@@ -129,7 +129,7 @@ class CSVStream:
         writer_bytes = min(CHUNK_BYTES if chunk_bytes is None else int(chunk_bytes), WRITER_BLOCK_BYTES)
         self._tail_blocks = _Blocks(self.names, chunk_bytes, self._n)
         self._front_blocks = _Blocks(self.names, chunk_bytes, self._n)  # beside the tail's buffer
-        self._ready, self._closed = 0, False
+        self._ready, self._closed, self._pid = 0, False, os.getpid()
         self.stats: dict[str, Any] = {"rows": 0, "bytes": 0, "batches": 0, "writer_cpu_seconds": 0.0}
         self._target = atomic_path(path)
         tmp = self._target.__enter__()
@@ -159,7 +159,8 @@ class CSVStream:
 
     def __del__(self) -> None:
         # a stream dropped unclosed: its writer must stop before the columns it reads can go
-        if not getattr(self, "_closed", True):
+        # (in a forked child the table and its writer are the parent's: left alone)
+        if not getattr(self, "_closed", True) and getattr(self, "_pid", None) == os.getpid():
             with contextlib.suppress(Exception):
                 self.abort()
 
@@ -204,6 +205,7 @@ class CSVStream:
         ValueError
             *rows* outside the ready rows and the columns' length.
         """
+        self._check_owner()
         if self._closed:
             raise ValueError("the CSV stream is closed")
         if not self._ready <= rows <= self._n:
@@ -253,7 +255,13 @@ class CSVStream:
         self.stats["close_wait_seconds"] = time.perf_counter() - began
 
     def abort(self) -> None:
-        """Stop the writer and remove the temporary (nothing is left of the table)."""
+        """Stop the writer and remove the temporary (nothing is left of the table).
+
+        In a process forked from the one that opened the stream, nothing: the table, its
+        temporary and its writer are the parent's.
+        """
+        if os.getpid() != self._pid:
+            return
         self._writer.stop(now=True)
         self._writer.release()
         if self._closed:
@@ -264,6 +272,10 @@ class CSVStream:
         stop = _Aborted("the CSV stream was abandoned")
         with contextlib.suppress(_Aborted):
             self._target.__exit__(_Aborted, stop, None)
+
+    def _check_owner(self) -> None:
+        if os.getpid() != self._pid:
+            raise ValueError(f"the CSV stream was opened by process {self._pid} (this is a forked child)")
 
     def _text(self, r0: int, r1: int, blocks: _Blocks) -> list[Any]:
         """The text of rows ``r0:r1`` kept until written: the buffer itself if it is one block."""
@@ -291,7 +303,9 @@ class _CWriter:
         self._args = csvwrite.column_arguments(stream._columns)
         row_bytes = csvwrite.MAX_CELL * len(stream.names) + 1
         per_block = max(1, block_bytes // row_bytes)
-        handle = lib.dmeda_csv_stream_open(len(stream.names), *self._args, stream._n, stream._fd, per_block)
+        handle = lib.dmeda_csv_stream_open(
+            len(stream.names), *self._args[:3], stream._n, stream._fd, per_block
+        )
         if not handle:
             raise MemoryError("the CSV writer thread could not be started (memory or threads)")
         self._h: int | None = handle
@@ -299,7 +313,8 @@ class _CWriter:
         self._taken: int | None = None
 
     def ready(self, rows: int) -> None:
-        self._lib.dmeda_csv_stream_ready(self._h, rows)
+        if self._lib.dmeda_csv_stream_ready(self._h, rows):  # the writer stopped on an error
+            self._read_error()
 
     def split(self, rows: int) -> int:
         return int(self._lib.dmeda_csv_stream_split(self._h, rows, _min_split(self._stream)))
@@ -315,8 +330,12 @@ class _CWriter:
         return list(out)
 
     def error(self) -> BaseException | None:
-        if self._error is not None or self._h is None:
-            return self._error
+        """What stopped the writer: reported by :meth:`ready`, or read once it is stopped."""
+        if self._error is None and self._h is not None and self._taken is not None:
+            self._read_error()
+        return self._error
+
+    def _read_error(self) -> None:
         err, bad = self._facts()[:2]
         if err == -1:
             row, col = divmod(bad, len(self._stream.names))
@@ -328,7 +347,6 @@ class _CWriter:
             self._error = MemoryError("the CSV writer thread could not allocate its scratch space")
         elif err > 0:
             self._error = OSError(err, f"writing the CSV: {os.strerror(err)}")
-        return self._error
 
     def facts(self) -> dict[str, Any]:
         _, _, written, batches, cpu_ns = self._facts()

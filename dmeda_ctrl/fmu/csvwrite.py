@@ -243,7 +243,7 @@ class _Blocks:
         if self.out is None or self.out.size < need:  # sized to the rows asked (a short tail: small)
             self.out = np.empty(need, dtype=np.uint8)
         out, m = self.out, len(arrays)
-        ptrs, strides, kinds = self._prepare(arrays)
+        ptrs, strides, kinds, _ = self._prepare(arrays)
         bad, fmt = ctypes.c_long(-1), self.lib.dmeda_csv_rows
         for b0 in range(r0, r1, rows):
             size = fmt(m, b0, min(rows, r1 - b0), ptrs, strides, kinds, out.ctypes.data, ctypes.byref(bad))
@@ -254,7 +254,7 @@ class _Blocks:
                 raise MemoryError("the CSV formatter could not allocate its scratch space")
             yield out.data[:size]
 
-    def _prepare(self, arrays: list[np.ndarray]) -> tuple[Any, Any, Any]:
+    def _prepare(self, arrays: list[np.ndarray]) -> tuple[int, int, int, np.ndarray]:
         """The ctypes arguments of *arrays* (kept while the same list is formatted again)."""
         if self._layout is not None and self._layout[0] is arrays:
             return self._layout[1:]
@@ -262,7 +262,7 @@ class _Blocks:
         return self._layout[1:]
 
 
-def column_arguments(arrays: list[np.ndarray]) -> tuple[Any, Any, Any]:
+def column_arguments(arrays: list[np.ndarray]) -> tuple[int, int, int, np.ndarray]:
     """The compiled formatter's description of float64/int64 columns: pointers, strides, kinds.
 
     Parameters
@@ -272,14 +272,18 @@ def column_arguments(arrays: list[np.ndarray]) -> tuple[Any, Any, Any]:
 
     Returns
     -------
-    tuple of ctypes arrays
-        The columns' first elements' addresses, their byte strides and kinds (0 float, 1 integer).
+    tuple
+        The addresses of the columns' first elements' addresses, of their byte strides and
+        of their kinds (0 float, 1 integer), pointer-sized integers each, and the array that
+        holds them (to be kept while the addresses are used).
     """
     m = len(arrays)
-    ptrs = (ctypes.c_void_p * m)(*[a.ctypes.data for a in arrays])
-    strides = (ctypes.c_long * m)(*[a.strides[0] for a in arrays])
-    kinds = (ctypes.c_int * m)(*[int(a.dtype.kind != "f") for a in arrays])
-    return ptrs, strides, kinds
+    table = np.zeros((3, max(1, m)), dtype=np.intp)  # one array: three ctypes arrays cost ~20 us
+    table[0, :m] = [a.ctypes.data for a in arrays]
+    table[1, :m] = [a.strides[0] for a in arrays]
+    table[2, :m] = [a.dtype.kind != "f" for a in arrays]
+    base, row = table.ctypes.data, table.strides[0]
+    return base, base + row, base + 2 * row, table
 
 
 def _python_rows(names: list[str], arrays: list[np.ndarray], r0: int, r1: int, row0: int = 0) -> str:

@@ -154,13 +154,13 @@ def stream_cost(
         runs = {k: run_dmeda(spec, duration, step, stream=k) for k in kinds}
         plain, streamed = runs[None], runs[csv]
         facts, loop = streamed["stream"], plain["wall_seconds"]
-        fixed = facts["open_seconds"] + facts["close_wait_seconds"]
+        fixed = facts["open_seconds"] + facts["close_seconds"]
         out.append(
             {
                 "added_wall_fraction": (streamed["wall_seconds"] - loop + fixed) / loop,
                 "loop_slowdown_fraction": streamed["wall_seconds"] / loop - 1.0,
                 "open_ms": 1e3 * facts["open_seconds"],
-                "close_ms": 1e3 * facts["close_wait_seconds"],
+                "close_ms": 1e3 * facts["close_seconds"],
                 "tail_rows": float(facts["tail_rows"]),
                 "added_run_wall_fraction": (streamed["run_wall_seconds"] - plain["run_wall_seconds"]) / loop,
                 "added_cpu_fraction": (streamed["run_cpu_seconds"] - plain["run_cpu_seconds"])

@@ -71,7 +71,7 @@ def run_system(
     plan.prepare()
     stopped: dict[str, Any] | None = None
     recs: list[tuple[str, np.ndarray, np.ndarray]] = []
-    k_done = -1
+    k_done, open_s = -1, 0.0
     cpu = time.process_time()
     stream: CSVStream | None = None
     try:
@@ -81,7 +81,9 @@ def run_system(
                 if isinstance(b, FMUBlock) and b.integrator is not None:
                     b.integrator.set_wall_limit(wall, system.options.timeout)
             recs = plan.records()
+            opened = time.perf_counter()
             stream = _open_stream(csv, plan, recs) if csv is not None else None
+            open_s = time.perf_counter() - opened
             on_rows = stream.rows_ready if stream is not None else _no_rows
             cpu = time.process_time()
             if system.options.coupling == "stage":
@@ -96,8 +98,12 @@ def run_system(
         result = build_result(plan, recs, k_done, stopped, loop_s, time.perf_counter() - wall)
         result.meta["loop_cpu_seconds"] = time.process_time() - cpu
         if csv is not None:
-            result.meta["csv"] = _finish_csv(csv, stream, result)
+            closing = time.perf_counter()
+            facts = _finish_csv(csv, stream, result)
             stream = None
+            if facts["streamed"]:  # the runner's share included: choosing the columns, the facts
+                facts.update(open_seconds=open_s, close_seconds=time.perf_counter() - closing)
+            result.meta["csv"] = facts
             result.meta["wall_seconds"] = time.perf_counter() - wall
     finally:
         if stream is not None:

@@ -282,8 +282,9 @@ _TRANSACTION: contextvars.ContextVar[OutputFiles | None] = contextvars.ContextVa
 def atomic_path(path: _PathLike, suffix: str | None = None) -> Iterator[Path]:
     """Yield a temporary path beside *path*; rename it onto *path* if the block succeeds.
 
-    The temporary is removed when the block raises.  If *path* is an output of the active
-    :class:`OutputFiles` transaction, the write is staged and committed with the others.
+    The temporary is removed when the block raises (not by a process forked inside the block:
+    the temporary is its parent's).  If *path* is an output of the active :class:`OutputFiles`
+    transaction, the write is staged and committed with the others.
 
     Parameters
     ----------
@@ -304,7 +305,7 @@ def atomic_path(path: _PathLike, suffix: str | None = None) -> Iterator[Path]:
             yield staged
         return
     created: list[Path] = []
-    tmp = _new_temp_file(target, suffix, created)
+    tmp, owner = _new_temp_file(target, suffix, created), os.getpid()
     done = False
     try:
         with _errors_name_target(tmp, target):
@@ -312,10 +313,12 @@ def atomic_path(path: _PathLike, suffix: str | None = None) -> Iterator[Path]:
         _replace(tmp, target)
         done = True
     finally:
-        if os.path.lexists(tmp):
-            tmp.unlink()
-        if not done:
-            _remove_created(created)
+        # a forked child that drops the block (its copy collected) leaves the parent's file alone
+        if os.getpid() == owner:
+            if os.path.lexists(tmp):
+                tmp.unlink()
+            if not done:
+                _remove_created(created)
 
 
 def open_temporary_fd(tmp: _PathLike) -> int:

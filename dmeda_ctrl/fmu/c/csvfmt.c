@@ -15,8 +15,9 @@
  * distance from an integer is either 0 or above 2^-67 for every double (a bound the tests
  * compute for every exponent from the continued fractions of 2^q 10^-k).
  *
- * dmeda_csv_rows formats rows row0 .. row0 + nrows - 1 of ncols columns (one pointer and byte
- * stride per column; kind 0 = float64, 1 = int64) as comma-separated rows ending in '\n'.
+ * dmeda_csv_rows formats rows row0 .. row0 + nrows - 1 of ncols columns (one pointer, byte
+ * stride and kind per column, pointer-sized integers; kind 0 = float64, 1 = int64) as
+ * comma-separated rows ending in '\n'.
  * It returns the bytes written, or -1 at the first non-finite double (its index
  * (row - row0) * ncols + col in *bad), or -2 when the scratch allocation fails.  The caller provides
  * MAX_CELL (32) bytes per value and 64 more (digits are copied in fixed 16- and 17-byte blocks).
@@ -198,15 +199,15 @@ typedef struct {
     long len;
 } column;
 
-long dmeda_csv_rows(int ncols, long row0, long nrows, const char *const *cols, const long *strides,
-                    const int *kinds, char *out, long *bad) {
+long dmeda_csv_rows(int ncols, long row0, long nrows, const char *const *cols, const intptr_t *strides,
+                    const intptr_t *kinds, char *out, long *bad) {
     char *p = out;
     column *col = calloc((size_t)(ncols > 0 ? ncols : 1), sizeof(column));
     if (!col) return -2;
     for (int c = 0; c < ncols; c++) {
         col[c].at = cols[c] + row0 * strides[c];
-        col[c].stride = strides[c];
-        col[c].kind = kinds[c];
+        col[c].stride = (long)strides[c];
+        col[c].kind = (int)kinds[c];
     }
     for (long r = 0; r < nrows && ncols == 0; r++) *p++ = '\n';
     for (long r = 0; r < nrows && ncols > 0; r++) {
@@ -244,199 +245,5 @@ long dmeda_csv_rows(int ncols, long row0, long nrows, const char *const *cols, c
     return (long)(p - out);
 }
 
-/* ---- the writer thread of a streamed table (dmeda_ctrl.fmu.csvstream) ----
- *
- * dmeda_csv_stream_open starts a thread that formats the rows said ready (dmeda_csv_stream_ready),
- * a block of at most block_rows at a time, and appends them to the file descriptor fd, never
- * taking rows beyond the limit dmeda_csv_stream_split sets.  It needs no Python and no GIL, so
- * the stepping loop is never kept waiting by it.  A non-finite value or a failed write stops it
- * before anything of that block is written; the state says which (dmeda_csv_stream_facts).
- * dmeda_csv_stream_stop makes it take no new block, waits for the current one and joins it. */
-
-typedef struct {
-    int ncols;
-    const char **cols;
-    long *strides;
-    int *kinds;
-    int fd;
-    long block_rows;
-    char *buf;
-    pthread_t thread;
-    pthread_mutex_t mu;
-    pthread_cond_t cv;
-    long ready, taken, limit;
-    int stop, finish, joined, waiting; /* finish: take what is left up to the limit, then end */
-    long err, bad, bytes, batches, cpu_ns; /* err: 0, an errno, -1 non-finite (row*ncols+col in bad), -2 memory */
-} csv_stream;
-
-static int write_all(int fd, const char *p, long n) {
-    while (n > 0) {
-        ssize_t w = write(fd, p, (size_t)n);
-        if (w < 0) {
-            if (errno == EINTR) continue;
-            return errno ? errno : EIO;
-        }
-        if (w == 0) return EIO; /* no progress: an error, not a loop without end */
-        p += w;
-        n -= (long)w;
-    }
-    return 0;
-}
-
-/* Rows ready for the writer and not taken, up to the limit. */
-static long available(const csv_stream *s) { return (s->ready < s->limit ? s->ready : s->limit) - s->taken; }
-
-/* Whether the writer has a whole block to take (or all that is left before the limit): it is
-   woken for no less, so a producer whose chunks are small wakes it a block at a time (a wake-up
-   of a sleeping core is a costly interrupt under a hypervisor). */
-static int block_due(const csv_stream *s) {
-    long left = s->limit - s->taken, avail = available(s);
-    return avail > 0 && avail >= (left < s->block_rows ? left : s->block_rows);
-}
-
-static void *stream_work(void *arg) {
-    csv_stream *s = arg;
-    pthread_mutex_lock(&s->mu);
-    for (;;) {
-        while (!s->stop && !s->finish && !block_due(s)) {
-            s->waiting = 1;
-            pthread_cond_wait(&s->cv, &s->mu);
-            s->waiting = 0;
-        }
-        if (s->stop || available(s) <= 0) break;
-        long r0 = s->taken, end = s->ready < s->limit ? s->ready : s->limit;
-        long r1 = end - r0 > s->block_rows ? r0 + s->block_rows : end;
-        s->taken = r1;
-        pthread_mutex_unlock(&s->mu);
-        long bad = -1, err = 0;
-        long size = dmeda_csv_rows(s->ncols, r0, r1 - r0, (const char *const *)s->cols, s->strides, s->kinds, s->buf, &bad);
-        if (size >= 0) err = write_all(s->fd, s->buf, size);
-        pthread_mutex_lock(&s->mu);
-        if (size == -1) {
-            s->err = -1;
-            s->bad = r0 * s->ncols + bad;
-        } else if (size < 0) {
-            s->err = -2;
-        } else if (err) {
-            s->err = err;
-        } else {
-            s->bytes += size;
-            s->batches++;
-        }
-        pthread_cond_broadcast(&s->cv);
-        if (s->err) break;
-    }
-    struct timespec ts;
-    if (clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts) == 0) s->cpu_ns = (long)ts.tv_sec * 1000000000L + ts.tv_nsec;
-    s->stop = 1;
-    pthread_cond_broadcast(&s->cv);
-    pthread_mutex_unlock(&s->mu);
-    return NULL;
-}
-
-static void stream_free(csv_stream *s) {
-    free(s->cols);
-    free(s->strides);
-    free(s->kinds);
-    free(s->buf);
-    free(s);
-}
-
-/* NULL when memory or the thread cannot be had. */
-void *dmeda_csv_stream_open(int ncols, const char *const *cols, const long *strides, const int *kinds,
-                            long nrows, int fd, long block_rows) {
-    csv_stream *s = calloc(1, sizeof(csv_stream));
-    if (!s) return NULL;
-    size_t n = (size_t)(ncols > 0 ? ncols : 1);
-    s->cols = malloc(n * sizeof(char *));
-    s->strides = malloc(n * sizeof(long));
-    s->kinds = malloc(n * sizeof(int));
-    s->block_rows = block_rows > 0 ? block_rows : 1;
-    s->buf = malloc((size_t)s->block_rows * ((size_t)MAX_CELL_BYTES * n + 1) + 64);
-    if (!s->cols || !s->strides || !s->kinds || !s->buf) {
-        stream_free(s);
-        return NULL;
-    }
-    for (int c = 0; c < ncols; c++) {
-        s->cols[c] = cols[c];
-        s->strides[c] = strides[c];
-        s->kinds[c] = kinds[c];
-    }
-    s->ncols = ncols;
-    s->fd = fd;
-    s->limit = nrows;
-    pthread_mutex_init(&s->mu, NULL);
-    pthread_cond_init(&s->cv, NULL);
-    if (pthread_create(&s->thread, NULL, stream_work, s) != 0) {
-        pthread_mutex_destroy(&s->mu);
-        pthread_cond_destroy(&s->cv);
-        stream_free(s);
-        return NULL;
-    }
-    return s;
-}
-
-/* Rows 0 .. rows - 1 are final.  Returns the error state (0: none). */
-long dmeda_csv_stream_ready(void *h, long rows) {
-    csv_stream *s = h;
-    pthread_mutex_lock(&s->mu);
-    if (rows > s->ready) {
-        s->ready = rows;
-        if (s->waiting && block_due(s)) pthread_cond_signal(&s->cv);
-    }
-    long err = s->err;
-    pthread_mutex_unlock(&s->mu);
-    return err;
-}
-
-/* Rows 0 .. rows - 1 are final: leave the writer the first half of those it has not taken, or
-   all of them if fewer than min_split (then it ends when they are written); it takes no row
-   beyond.  Returns the first row it will not take. */
-long dmeda_csv_stream_split(void *h, long rows, long min_split) {
-    csv_stream *s = h;
-    pthread_mutex_lock(&s->mu);
-    long start = s->taken;
-    long mid = rows - start >= min_split ? start + (rows - start) / 2 : rows;
-    if (mid > s->ready) s->ready = mid;
-    if (mid < s->limit) s->limit = mid;
-    if (mid == rows) s->finish = 1;
-    pthread_cond_broadcast(&s->cv);
-    pthread_mutex_unlock(&s->mu);
-    return mid;
-}
-
-/* Take no new block (unless a split left it all and not now: then none beyond the limit), wait
-   for the current one, join the thread.  Returns the rows it took. */
-long dmeda_csv_stream_stop(void *h, int now) {
-    csv_stream *s = h;
-    pthread_mutex_lock(&s->mu);
-    if (now || !s->finish) s->stop = 1;
-    pthread_cond_broadcast(&s->cv);
-    pthread_mutex_unlock(&s->mu);
-    if (!s->joined) {
-        pthread_join(s->thread, NULL);
-        s->joined = 1;
-    }
-    return s->taken;
-}
-
-/* err, bad, bytes, batches, writer CPU [ns] (after the stop) into out[0..4]. */
-void dmeda_csv_stream_facts(void *h, long *out) {
-    csv_stream *s = h;
-    pthread_mutex_lock(&s->mu);
-    out[0] = s->err;
-    out[1] = s->bad;
-    out[2] = s->bytes;
-    out[3] = s->batches;
-    out[4] = s->cpu_ns;
-    pthread_mutex_unlock(&s->mu);
-}
-
-/* Stop (if not stopped) and release; the caller closes the file. */
-void dmeda_csv_stream_free(void *h) {
-    csv_stream *s = h;
-    dmeda_csv_stream_stop(s, 1);
-    pthread_mutex_destroy(&s->mu);
-    pthread_cond_destroy(&s->cv);
-    stream_free(s);
-}
+/* the writer threads of streamed tables (dmeda_ctrl.fmu.csvstream) */
+#include "csvstream.h"

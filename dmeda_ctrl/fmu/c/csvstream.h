@@ -1,0 +1,377 @@
+/* The writer threads of streamed tables (dmeda_ctrl.fmu.csvstream), included by csvfmt.c.
+ *
+ * dmeda_csv_stream_open hands a table to a writer thread that formats the rows said ready
+ * (dmeda_csv_stream_ready), a block of at most block_rows at a time, and appends them to the
+ * file descriptor fd, never taking rows beyond the limit dmeda_csv_stream_split sets.  It needs
+ * no Python and no GIL, so the stepping loop is never kept waiting by it.  A non-finite value
+ * or a failed write stops it before anything of that block is written; the state says which
+ * (dmeda_csv_stream_facts).  dmeda_csv_stream_stop makes it take no new block and waits until
+ * it has left the table.
+ *
+ * The threads outlive their tables: a thread whose table is done parks (at most MAX_PARKED
+ * wait; more end) and the next table takes it, so a table costs neither a thread's start nor
+ * its join.  Waiting is spinning first: a thread waiting for rows checks for them for up to
+ * SPIN_ROWS_NS before it sleeps, and the closing thread waits for the writer's last block the
+ * same way.  A sleeping thread on another CPU is woken by an interrupt between CPUs, which under
+ * a hypervisor costs the waking thread some ten microseconds each time: a stepping loop that
+ * readies a block every 0.1 ms would pay for it in every block.  After a fork, the child has
+ * none of the parent's threads: its pool starts empty, and a table opened by the parent is
+ * neither waited for nor freed there. */
+
+#include <sched.h>
+#include <sys/types.h>
+
+#define MAX_PARKED 4
+#define SPIN_ROWS_NS 500000L /* a writer waiting for rows: spins this long, then sleeps */
+#define SPIN_DONE_NS 2000000L /* the closing thread waiting for the last block (0.1 ms or so) */
+
+typedef struct csv_worker csv_worker;
+
+typedef struct {
+    int ncols;
+    const char **cols;
+    intptr_t *strides;
+    intptr_t *kinds;
+    int fd;
+    long block_rows;
+    pid_t pid; /* the process that opened it (a forked child does not wait for its writer) */
+    pthread_mutex_t mu;
+    pthread_cond_t cv; /* both the writer and the closing thread wait on it */
+    /* shared with the spinning side: written with atomic stores (under mu), spun on with atomic loads */
+    long ready, limit;
+    int stop, finish, done; /* finish: take what is left up to the limit, then end; done: the writer left */
+    long taken;              /* the writer's (read by the others under mu) */
+    int writer_sleeps, closer_sleeps;
+    long err, bad, bytes, batches, cpu_ns; /* err: 0, an errno, -1 non-finite (row*ncols+col in bad), -2 memory */
+} csv_stream;
+
+struct csv_worker {
+    pthread_mutex_t mu;
+    pthread_cond_t cv;
+    csv_stream *job; /* the table to write; NULL while parked */
+    int sleeping;
+    char *buf;
+    size_t buf_size;
+    csv_worker *next; /* in the parked list */
+};
+
+static pthread_mutex_t pool_mu = PTHREAD_MUTEX_INITIALIZER;
+static csv_worker *parked = NULL;
+static int parked_count = 0;
+static pthread_once_t pool_once = PTHREAD_ONCE_INIT;
+
+static void pool_after_fork_child(void) {
+    /* the parked threads were not copied: forget them (their memory is left, not freed) */
+    pthread_mutex_init(&pool_mu, NULL);
+    parked = NULL;
+    parked_count = 0;
+}
+
+static void pool_init(void) { pthread_atfork(NULL, NULL, pool_after_fork_child); }
+
+static inline void cpu_relax(void) {
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#elif defined(__aarch64__)
+    __asm__ __volatile__("yield");
+#endif
+}
+
+static long now_ns(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (long)ts.tv_sec * 1000000000L + ts.tv_nsec;
+}
+
+#define LOAD(x) __atomic_load_n(&(x), __ATOMIC_ACQUIRE)
+#define STORE(x, v) __atomic_store_n(&(x), (v), __ATOMIC_RELEASE)
+
+static int write_all(int fd, const char *p, long n) {
+    while (n > 0) {
+        ssize_t w = write(fd, p, (size_t)n);
+        if (w < 0) {
+            if (errno == EINTR) continue;
+            return errno ? errno : EIO;
+        }
+        if (w == 0) return EIO; /* no progress: an error, not a loop without end */
+        p += w;
+        n -= (long)w;
+    }
+    return 0;
+}
+
+/* Whether the writer has a whole block to take (or all that is left before the limit): it
+   takes no less, so a producer whose chunks are small still gets whole blocks written. */
+static int block_due(long ready, long limit, long taken, long block_rows) {
+    long end = ready < limit ? ready : limit, left = limit - taken, avail = end - taken;
+    return avail > 0 && avail >= (left < block_rows ? left : block_rows);
+}
+
+/* Spin until the writer has something to do (1) or *until* has passed (0). */
+static int spin_for_rows(csv_stream *s, long until) {
+    for (unsigned n = 1;; n++) {
+        if (LOAD(s->stop) || LOAD(s->finish) || block_due(LOAD(s->ready), LOAD(s->limit), s->taken, s->block_rows))
+            return 1;
+        cpu_relax();
+        if (n % 64 == 0) {
+            if (now_ns() > until) return 0;
+            if (n % 4096 == 0) sched_yield(); /* a thread of the same process may want this CPU */
+        }
+    }
+}
+
+/* With s->mu held: wait until there is a block to take, or the stop or the finish. */
+static void wait_for_rows(csv_stream *s) {
+    while (!s->stop && !s->finish && !block_due(s->ready, s->limit, s->taken, s->block_rows)) {
+        pthread_mutex_unlock(&s->mu);
+        int due = spin_for_rows(s, now_ns() + SPIN_ROWS_NS);
+        pthread_mutex_lock(&s->mu);
+        if (due || s->stop || s->finish || block_due(s->ready, s->limit, s->taken, s->block_rows)) continue;
+        s->writer_sleeps = 1;
+        pthread_cond_wait(&s->cv, &s->mu);
+        s->writer_sleeps = 0;
+    }
+}
+
+/* Write the table until it is stopped, finished or fails; then mark it done (never touched again). */
+static void stream_work(csv_stream *s, char *buf) {
+    struct timespec t0, t1;
+    int timed = clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t0) == 0;
+    pthread_mutex_lock(&s->mu);
+    for (;;) {
+        wait_for_rows(s);
+        long end = s->ready < s->limit ? s->ready : s->limit;
+        if (s->stop || end - s->taken <= 0) break;
+        long r0 = s->taken, r1 = end - r0 > s->block_rows ? r0 + s->block_rows : end;
+        s->taken = r1;
+        pthread_mutex_unlock(&s->mu);
+        long bad = -1, err = 0;
+        long size = dmeda_csv_rows(s->ncols, r0, r1 - r0, (const char *const *)s->cols, s->strides, s->kinds, buf, &bad);
+        if (size >= 0) err = write_all(s->fd, buf, size);
+        pthread_mutex_lock(&s->mu);
+        if (size == -1) {
+            s->err = -1;
+            s->bad = r0 * s->ncols + bad;
+        } else if (size < 0) {
+            s->err = -2;
+        } else if (err) {
+            s->err = err;
+        } else {
+            s->bytes += size;
+            s->batches++;
+        }
+        if (s->err) break;
+    }
+    if (timed && clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t1) == 0)
+        s->cpu_ns = (long)(t1.tv_sec - t0.tv_sec) * 1000000000L + (t1.tv_nsec - t0.tv_nsec);
+    STORE(s->stop, 1);
+    STORE(s->done, 1);
+    if (s->closer_sleeps) pthread_cond_broadcast(&s->cv);
+    pthread_mutex_unlock(&s->mu); /* the last touch of s */
+}
+
+/* Park w (1), or 0 when MAX_PARKED already wait (then the thread ends). */
+static int park(csv_worker *w) {
+    pthread_mutex_lock(&w->mu);
+    w->job = NULL;
+    pthread_mutex_unlock(&w->mu);
+    pthread_mutex_lock(&pool_mu);
+    int ok = parked_count < MAX_PARKED;
+    if (ok) {
+        w->next = parked;
+        parked = w;
+        parked_count++;
+    }
+    pthread_mutex_unlock(&pool_mu);
+    return ok;
+}
+
+static void *worker_main(void *arg) {
+    csv_worker *w = arg;
+    for (;;) {
+        pthread_mutex_lock(&w->mu);
+        while (w->job == NULL) {
+            w->sleeping = 1;
+            pthread_cond_wait(&w->cv, &w->mu);
+            w->sleeping = 0;
+        }
+        csv_stream *s = w->job;
+        pthread_mutex_unlock(&w->mu);
+        stream_work(s, w->buf);
+        if (!park(w)) break;
+    }
+    pthread_mutex_destroy(&w->mu);
+    pthread_cond_destroy(&w->cv);
+    free(w->buf);
+    free(w);
+    return NULL;
+}
+
+/* A parked thread (its buffer grown to need bytes) given job s, or a new one; 0 when none can be had. */
+static int hand_over(csv_stream *s, size_t need) {
+    pthread_once(&pool_once, pool_init);
+    pthread_mutex_lock(&pool_mu);
+    csv_worker *w = parked;
+    if (w) {
+        parked = w->next;
+        parked_count--;
+    }
+    pthread_mutex_unlock(&pool_mu);
+    if (w) { /* parked: it waits for a job, with no buffer in use */
+        if (w->buf_size < need) {
+            char *grown = realloc(w->buf, need);
+            if (!grown) {
+                park(w);
+                return 0;
+            }
+            w->buf = grown;
+            w->buf_size = need;
+        }
+        pthread_mutex_lock(&w->mu);
+        w->job = s;
+        if (w->sleeping) pthread_cond_signal(&w->cv);
+        pthread_mutex_unlock(&w->mu);
+        return 1;
+    }
+    w = calloc(1, sizeof(csv_worker));
+    if (!w) return 0;
+    w->buf = malloc(need);
+    w->buf_size = need;
+    w->job = s;
+    pthread_attr_t attr;
+    pthread_t thread;
+    int ok = w->buf && pthread_attr_init(&attr) == 0;
+    if (ok) {
+        pthread_mutex_init(&w->mu, NULL);
+        pthread_cond_init(&w->cv, NULL);
+        pthread_attr_setdetachstate(&attr, PTHREAD_CREATE_DETACHED);
+        ok = pthread_create(&thread, &attr, worker_main, w) == 0;
+        pthread_attr_destroy(&attr);
+        if (!ok) {
+            pthread_mutex_destroy(&w->mu);
+            pthread_cond_destroy(&w->cv);
+        }
+    }
+    if (!ok) {
+        free(w->buf);
+        free(w);
+    }
+    return ok;
+}
+
+static void stream_free(csv_stream *s) {
+    free(s->cols);
+    free(s->strides);
+    free(s->kinds);
+    free(s);
+}
+
+/* NULL when memory or a thread cannot be had. */
+void *dmeda_csv_stream_open(int ncols, const char *const *cols, const intptr_t *strides, const intptr_t *kinds,
+                            long nrows, int fd, long block_rows) {
+    csv_stream *s = calloc(1, sizeof(csv_stream));
+    if (!s) return NULL;
+    size_t n = (size_t)(ncols > 0 ? ncols : 1);
+    s->cols = malloc(n * sizeof(char *));
+    s->strides = malloc(n * sizeof(intptr_t));
+    s->kinds = malloc(n * sizeof(intptr_t));
+    s->block_rows = block_rows > 0 ? block_rows : 1;
+    if (!s->cols || !s->strides || !s->kinds) {
+        stream_free(s);
+        return NULL;
+    }
+    for (int c = 0; c < ncols; c++) {
+        s->cols[c] = cols[c];
+        s->strides[c] = strides[c];
+        s->kinds[c] = kinds[c];
+    }
+    s->ncols = ncols;
+    s->fd = fd;
+    s->limit = nrows;
+    s->pid = getpid();
+    pthread_mutex_init(&s->mu, NULL);
+    pthread_cond_init(&s->cv, NULL);
+    if (!hand_over(s, (size_t)s->block_rows * ((size_t)MAX_CELL_BYTES * n + 1) + 64)) {
+        pthread_mutex_destroy(&s->mu);
+        pthread_cond_destroy(&s->cv);
+        stream_free(s);
+        return NULL;
+    }
+    return s;
+}
+
+/* Rows 0 .. rows - 1 are final.  Returns the error state (0: none). */
+long dmeda_csv_stream_ready(void *h, long rows) {
+    csv_stream *s = h;
+    pthread_mutex_lock(&s->mu);
+    if (rows > s->ready) {
+        STORE(s->ready, rows);
+        if (s->writer_sleeps && block_due(s->ready, s->limit, s->taken, s->block_rows)) pthread_cond_signal(&s->cv);
+    }
+    long err = s->err;
+    pthread_mutex_unlock(&s->mu);
+    return err;
+}
+
+/* Rows 0 .. rows - 1 are final: leave the writer the first half of those it has not taken, or
+   all of them if fewer than min_split (then it ends when they are written); it takes no row
+   beyond.  Returns the first row it will not take. */
+long dmeda_csv_stream_split(void *h, long rows, long min_split) {
+    csv_stream *s = h;
+    pthread_mutex_lock(&s->mu);
+    long start = s->taken;
+    long mid = rows - start >= min_split ? start + (rows - start) / 2 : rows;
+    if (mid > s->ready) STORE(s->ready, mid);
+    if (mid < s->limit) STORE(s->limit, mid);
+    if (mid == rows) STORE(s->finish, 1);
+    if (s->writer_sleeps) pthread_cond_signal(&s->cv);
+    pthread_mutex_unlock(&s->mu);
+    return mid;
+}
+
+/* Take no new block (unless a split left it all and not now: then none beyond the limit) and
+   wait until the writer has left the table.  Returns the rows it took. */
+long dmeda_csv_stream_stop(void *h, int now) {
+    csv_stream *s = h;
+    if (s->pid != getpid()) return 0; /* a forked child: the writer is the parent's */
+    pthread_mutex_lock(&s->mu);
+    if (now || !s->finish) STORE(s->stop, 1);
+    if (s->writer_sleeps) pthread_cond_signal(&s->cv);
+    pthread_mutex_unlock(&s->mu);
+    long until = now_ns() + SPIN_DONE_NS;
+    for (unsigned n = 1; !LOAD(s->done); n++) {
+        cpu_relax();
+        if (n % 64 == 0 && now_ns() > until) break;
+    }
+    pthread_mutex_lock(&s->mu);
+    while (!s->done) {
+        s->closer_sleeps = 1;
+        pthread_cond_wait(&s->cv, &s->mu);
+        s->closer_sleeps = 0;
+    }
+    long taken = s->taken;
+    pthread_mutex_unlock(&s->mu);
+    return taken;
+}
+
+/* err, bad, bytes, batches, writer CPU [ns] (after the stop) into out[0..4]. */
+void dmeda_csv_stream_facts(void *h, long *out) {
+    csv_stream *s = h;
+    pthread_mutex_lock(&s->mu);
+    out[0] = s->err;
+    out[1] = s->bad;
+    out[2] = s->bytes;
+    out[3] = s->batches;
+    out[4] = s->cpu_ns;
+    pthread_mutex_unlock(&s->mu);
+}
+
+/* Stop (if not stopped) and release; the caller closes the file.  In a forked child, nothing. */
+void dmeda_csv_stream_free(void *h) {
+    csv_stream *s = h;
+    if (s->pid != getpid()) return;
+    dmeda_csv_stream_stop(s, 1);
+    pthread_mutex_destroy(&s->mu);
+    pthread_cond_destroy(&s->cv);
+    stream_free(s);
+}
