@@ -40,6 +40,11 @@ def _table(n: int, seed: int) -> dict[str, np.ndarray]:
     }
 
 
+def _numeric(n: int, seed: int) -> dict[str, np.ndarray]:
+    """float64 and int64 columns only: the compiled writer's table."""
+    return {k: (v.astype(np.int64) if v.dtype.kind == "i" else v) for k, v in _table(n, seed).items()}
+
+
 def _filled_in_chunks(path, full, chunk, rows, chunk_bytes=None):
     """Fill empty columns row block by row block, saying each block ready; end after *rows*."""
     live = {k: np.zeros_like(v) for k, v in full.items()}
@@ -440,9 +445,10 @@ def test_a_forked_child_leaves_the_parents_table_alone_and_streams_its_own(tmp_p
     closing it there is refused; a table of its own is written (its writer pool starts empty)."""
     import gc
 
-    full = _table(3000, seed=5)
+    full = _numeric(3000, seed=5)
     want = csvwrite.csv_bytes(full)
     stream = csvstream.CSVStream(tmp_path / "parent.csv", full, chunk_bytes=2000)
+    assert isinstance(stream._writer, csvstream._CWriter) == (writer == "compiled")
     stream.rows_ready(1000)
     pid = os.fork()
     if pid == 0:  # the child: any failure is its exit code
@@ -469,3 +475,53 @@ def test_a_forked_child_leaves_the_parents_table_alone_and_streams_its_own(tmp_p
     assert os.waitstatus_to_exitcode(done[1]) == 0
     stream.close(3000)
     assert (tmp_path / "parent.csv").read_bytes() == want
+
+
+def test_the_compiled_writer_creates_the_file_itself_and_a_failure_there_names_the_users_file(
+    tmp_path, monkeypatch
+):
+    """The temporary is created by the writer thread (O_EXCL): a name that exists already is
+    refused at the next call, as an error about the user's file (never the temporary's name)."""
+    from dmeda_ctrl.errors import OutputPathError
+    from dmeda_ctrl.io import temporaries
+
+    if csvwrite.formatter_status() != "compiled":
+        pytest.fail(f"the compiled CSV formatter is unavailable: {csvwrite.formatter_status()}")
+    full = _numeric(500, seed=2)
+    stream = csvstream.CSVStream(tmp_path / "ok.csv", full)
+    assert stream._fd == -1  # nothing opened on this thread
+    stream.close(500)
+    assert (tmp_path / "ok.csv").read_bytes() == csvwrite.csv_bytes(full)
+    monkeypatch.setattr(temporaries.os, "urandom", lambda n: b"\x01" * n)
+    taken = tmp_path / f".run.csv.dmeda-tmp-{os.getpid()}-{'01' * 6}.csv"
+    taken.write_text("another's")
+    stream = csvstream.CSVStream(tmp_path / "run.csv", full)
+    with pytest.raises(OutputPathError, match=r"cannot write '.*run\.csv': File exists") as err:
+        stream.rows_ready(250)  # raises if the writer has failed by now, else the close does
+        stream.close(500)
+    assert "dmeda-tmp" not in str(err.value)
+    assert not (tmp_path / "run.csv").exists()
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="sets RLIMIT_FSIZE (POSIX)")
+def test_a_failed_block_write_of_the_compiled_writer_reaches_the_producer_and_leaves_nothing(tmp_path):
+    """A file size limit (RLIMIT_FSIZE, 64 KiB) makes the writer's block write fail after the
+    header: EFBIG at the next call, the temporary removed."""
+    import resource
+
+    if csvwrite.formatter_status() != "compiled":
+        pytest.fail(f"the compiled CSV formatter is unavailable: {csvwrite.formatter_status()}")
+    full = _numeric(4000, seed=3)  # about 300 KB of text
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 16, hard))
+    try:
+        stream = csvstream.CSVStream(tmp_path / "r.csv", full, chunk_bytes=1 << 15)
+        with pytest.raises(OSError, match="File too large"):  # at a later chunk, or at the close
+            for rows in range(100, 4001, 100):
+                stream.rows_ready(rows)
+                time.sleep(1e-3)
+            stream.close(4000)
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+    stream.abort()
+    assert list(tmp_path.iterdir()) == []

@@ -5,9 +5,15 @@ second thread and appends them to a temporary file; :meth:`CSVStream.close` shar
 between that thread and the caller and renames the file into place, byte for byte
 :func:`~dmeda_ctrl.fmu.csvwrite.csv_bytes` of the rows.  With the compiled formatter and
 float64/int64 columns (a run's record arrays) the writer is a C thread of the formatter's library
-(``c/csvfmt.c``): it formats and writes without Python, so it never holds the GIL the stepping
-loop needs between its chunks.  Otherwise it is a Python thread around the same formatter (or
-the ``repr`` fallback).
+(``c/csvfmt.c``, ``c/csvstream.h``): it formats and writes without Python, so it never holds the
+GIL the stepping loop needs between its chunks.  Those threads are pooled (a closed table's
+thread waits for the next one) and spin a while before they sleep, so neither a table nor a
+block of rows costs a thread's start or a wake-up between CPUs.  Otherwise the writer is a
+Python thread around the same formatter (or the ``repr`` fallback).
+
+A process forked while a stream is open leaves it alone: there, dropping or aborting it
+neither removes the parent's temporary nor waits for the parent's writer, and closing it is
+refused.
 """
 
 from __future__ import annotations
@@ -21,12 +27,12 @@ import threading
 import time
 import weakref
 from collections.abc import Iterator, Mapping
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
 from dmeda_ctrl.errors import DivergenceError
-from dmeda_ctrl.io import atomic_path, open_temporary_fd
+from dmeda_ctrl.io import atomic_path, is_staged, open_temporary_fd
 
 from . import csvwrite
 from .csvwrite import CHUNK_BYTES, _Blocks, _prepared, _quoted_name, _refuse_nonfinite
@@ -131,17 +137,22 @@ class CSVStream:
         self._front_blocks = _Blocks(self.names, chunk_bytes, self._n)  # beside the tail's buffer
         self._ready, self._closed, self._pid = 0, False, os.getpid()
         self.stats: dict[str, Any] = {"rows": 0, "bytes": 0, "batches": 0, "writer_cpu_seconds": 0.0}
-        self._target = atomic_path(path)
+        lib = csvwrite._library()
+        compiled = _C_WRITER and self._direct and not isinstance(lib, str)
+        # the compiled writer creates the file itself, off this thread's path (a staged output's
+        # temporary exists: it is emptied, not created)
+        create = not is_staged(path)
+        self._target = atomic_path(path, create=not compiled)
         tmp = self._target.__enter__()
         self._fd = -1
         try:
-            self._fd = open_temporary_fd(tmp)
             header = (",".join(_quoted_name(k) for k in self.names) + "\n").encode()
-            self.stats["bytes"] = _write_all(self._fd, header)
-            lib = csvwrite._library()
-            if _C_WRITER and self._direct and not isinstance(lib, str):
-                self._writer: _CWriter | _PythonWriter = _CWriter(self, lib, writer_bytes)
+            if compiled:
+                file = (tmp, create, header)
+                self._writer: _CWriter | _PythonWriter = _CWriter(self, lib, writer_bytes, file)
             else:
+                self._fd = open_temporary_fd(tmp)
+                self.stats["bytes"] = _write_all(self._fd, header)
                 self._writer = _PythonWriter(self, _Blocks(self.names, writer_bytes, self._n))
         except BaseException as exc:
             if self._fd >= 0:
@@ -187,7 +198,7 @@ class CSVStream:
             self._writer.ready(rows)
         error = self._writer.error()
         if error is not None:
-            raise error
+            self._fail(error)
 
     def close(self, rows: int) -> None:
         """End the table after *rows* rows: format what the writer has not taken, rename into place.
@@ -231,12 +242,11 @@ class CSVStream:
             raise
         error = self._writer.error()
         if error is not None:
-            self.abort()
-            raise error
+            self._fail(error)
         self._closed = True  # no abort() follows: the writer is freed here, whatever fails next
         self.stats.update(self._writer.facts())
+        fd, self._fd = self._writer.file(self._fd), -1
         self._writer.release()
-        fd, self._fd = self._fd, -1
         try:
             try:
                 for piece in front + tail:
@@ -262,16 +272,26 @@ class CSVStream:
         """
         if os.getpid() != self._pid:
             return
+        self._abandon(_Aborted("the CSV stream was abandoned"))
+
+    def _fail(self, error: BaseException) -> NoReturn:
+        """Abort on the writer's *error* and raise it (as the target's when it is about the temporary)."""
+        self._abandon(error)  # raises the error naming the user's file, if it named the temporary
+        raise error
+
+    def _abandon(self, cause: BaseException) -> None:
+        """Stop the writer, close the file, remove the temporary (*cause* thrown into its context)."""
         self._writer.stop(now=True)
+        fd, self._fd = self._writer.file(self._fd), -1
         self._writer.release()
         if self._closed:
             return
         self._closed = True
-        with contextlib.suppress(OSError):  # the table goes anyway: its close's error must not keep it
-            os.close(self._fd)
-        stop = _Aborted("the CSV stream was abandoned")
+        if fd >= 0:
+            with contextlib.suppress(OSError):  # the table goes anyway: its close's error must not keep it
+                os.close(fd)
         with contextlib.suppress(_Aborted):
-            self._target.__exit__(_Aborted, stop, None)
+            self._target.__exit__(type(cause), cause, cause.__traceback__)
 
     def _check_owner(self) -> None:
         if os.getpid() != self._pid:
@@ -297,20 +317,31 @@ class CSVStream:
 class _CWriter:
     """The compiled writer thread (``c/csvfmt.c``): formats and writes with no Python, no GIL."""
 
-    def __init__(self, stream: CSVStream, lib: Any, block_bytes: int) -> None:
+    def __init__(self, stream: CSVStream, lib: Any, block_bytes: int, file: tuple[Any, bool, bytes]) -> None:
+        """*file*: the temporary's path, whether it is to be created (else emptied), the header."""
         self._stream, self._lib = stream, lib
         # the pointers stay valid: the stream keeps its columns
         self._args = csvwrite.column_arguments(stream._columns)
         row_bytes = csvwrite.MAX_CELL * len(stream.names) + 1
         per_block = max(1, block_bytes // row_bytes)
+        path, create, header = file
+        self._path = os.fspath(path)
         handle = lib.dmeda_csv_stream_open(
-            len(stream.names), *self._args[:3], stream._n, stream._fd, per_block
+            len(stream.names),
+            *self._args[:3],
+            stream._n,
+            os.fsencode(path),
+            int(create),
+            header,
+            len(header),
+            per_block,
         )
         if not handle:
             raise MemoryError("the CSV writer thread could not be started (memory or threads)")
         self._h: int | None = handle
         self._error: BaseException | None = None
         self._taken: int | None = None
+        self._final: list[int] | None = None
 
     def ready(self, rows: int) -> None:
         if self._lib.dmeda_csv_stream_ready(self._h, rows):  # the writer stopped on an error
@@ -325,9 +356,18 @@ class _CWriter:
         return self._taken or 0
 
     def _facts(self) -> list[int]:
-        out = (ctypes.c_long * 5)()
+        """The writer's state (read once it is stopped: it changes no more)."""
+        if self._final is not None:
+            return self._final
+        out = (ctypes.c_long * 7)()
         self._lib.dmeda_csv_stream_facts(self._h, out)
+        if self._taken is not None:
+            self._final = list(out)
         return list(out)
+
+    def file(self, fd: int) -> int:
+        """The descriptor of the file the writer opened (-1: none), once it is stopped."""
+        return self._facts()[5] if self._h is not None else -1
 
     def error(self) -> BaseException | None:
         """What stopped the writer: reported by :meth:`ready`, or read once it is stopped."""
@@ -336,7 +376,7 @@ class _CWriter:
         return self._error
 
     def _read_error(self) -> None:
-        err, bad = self._facts()[:2]
+        err, bad, *_, opening = self._facts()
         if err == -1:
             row, col = divmod(bad, len(self._stream.names))
             try:
@@ -345,11 +385,13 @@ class _CWriter:
                 self._error = exc
         elif err == -2:
             self._error = MemoryError("the CSV writer thread could not allocate its scratch space")
+        elif err > 0 and opening:  # named by the temporary: reported as the user's file
+            self._error = OSError(err, os.strerror(err), self._path)
         elif err > 0:
             self._error = OSError(err, f"writing the CSV: {os.strerror(err)}")
 
     def facts(self) -> dict[str, Any]:
-        _, _, written, batches, cpu_ns = self._facts()
+        _, _, written, batches, cpu_ns, _, _ = self._facts()
         return {
             "writer": "compiled",
             "writer_bytes": written,
@@ -415,6 +457,10 @@ class _PythonWriter:
 
     def facts(self) -> dict[str, Any]:
         return dict(self._facts)
+
+    def file(self, fd: int) -> int:
+        """The stream's own descriptor *fd* (this writer appends to it)."""
+        return fd
 
     def release(self) -> None:
         return None

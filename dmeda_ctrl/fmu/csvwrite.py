@@ -96,7 +96,10 @@ def _library() -> Any:
     vp, lg = ctypes.c_void_p, ctypes.c_long
     signatures = {  # name: (argument types, result type)
         "dmeda_csv_rows": ([ctypes.c_int, lg, lg, vp, vp, vp, vp, ctypes.POINTER(lg)], lg),
-        "dmeda_csv_stream_open": ([ctypes.c_int, vp, vp, vp, lg, ctypes.c_int, lg], vp),
+        "dmeda_csv_stream_open": (
+            [ctypes.c_int, vp, vp, vp, lg, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, lg, lg],
+            vp,
+        ),
         "dmeda_csv_stream_ready": ([vp, lg], lg),
         "dmeda_csv_stream_split": ([vp, lg, lg], lg),
         "dmeda_csv_stream_stop": ([vp, ctypes.c_int], lg),

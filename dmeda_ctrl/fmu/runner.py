@@ -101,7 +101,7 @@ def run_system(
             closing = time.perf_counter()
             facts = _finish_csv(csv, stream, result)
             stream = None
-            if facts["streamed"]:  # the runner's share included: choosing the columns, the facts
+            if facts["streamed"] and facts["written"]:  # the runner's share included: the columns, the facts
                 facts.update(open_seconds=open_s, close_seconds=time.perf_counter() - closing)
             result.meta["csv"] = facts
             result.meta["wall_seconds"] = time.perf_counter() - wall

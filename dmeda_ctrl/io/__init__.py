@@ -46,6 +46,7 @@ from .files import (
     atomic_write_bytes,
     atomic_write_text,
     check_output_file,
+    is_staged,
     open_temporary,
     open_temporary_fd,
 )
@@ -64,6 +65,7 @@ __all__ = [
     "atomic_path",
     "open_temporary",
     "open_temporary_fd",
+    "is_staged",
     "atomic_directory",
     "OUTPUT_MARKER",
     "check_output_directory",

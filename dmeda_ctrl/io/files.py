@@ -21,6 +21,7 @@ from ..errors import OutputPathError
 from .temporaries import (
     _errors_name_target,
     _new_temp_file,
+    _new_temp_name,
     _old_name,
     _remove_created,
     _replace,
@@ -34,6 +35,7 @@ __all__ = [
     "atomic_write_text",
     "open_temporary",
     "open_temporary_fd",
+    "is_staged",
 ]
 
 _PathLike = str | os.PathLike[str]
@@ -278,8 +280,29 @@ _TRANSACTION: contextvars.ContextVar[OutputFiles | None] = contextvars.ContextVa
 )
 
 
+def is_staged(path: _PathLike, suffix: str | None = None) -> bool:
+    """Whether :func:`atomic_path` of *path* stages the write (an output of the active transaction).
+
+    Its temporary then exists already (made when the output was declared).
+
+    Parameters
+    ----------
+    path : path-like
+        The file to write.
+    suffix : str, optional
+        As for :func:`atomic_path`.
+
+    Returns
+    -------
+    bool
+        True if the write goes to the active :class:`OutputFiles`' temporary of *path*.
+    """
+    txn, target = _TRANSACTION.get(), Path(path)
+    return txn is not None and txn.declares(target) and suffix in (None, target.suffix)
+
+
 @contextlib.contextmanager
-def atomic_path(path: _PathLike, suffix: str | None = None) -> Iterator[Path]:
+def atomic_path(path: _PathLike, suffix: str | None = None, create: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside *path*; rename it onto *path* if the block succeeds.
 
     The temporary is removed when the block raises (not by a process forked inside the block:
@@ -292,6 +315,10 @@ def atomic_path(path: _PathLike, suffix: str | None = None) -> Iterator[Path]:
         The file to write.
     suffix : str, optional
         Suffix of the temporary (default: that of *path*).
+    create : bool
+        Create the temporary (empty).  With False, a free name for it is yielded, to be
+        created exclusively (``O_CREAT | O_EXCL``) by the block; a staged output's temporary
+        exists either way.
 
     Yields
     ------
@@ -300,12 +327,13 @@ def atomic_path(path: _PathLike, suffix: str | None = None) -> Iterator[Path]:
     """
     target = Path(path)
     txn = _TRANSACTION.get()
-    if txn is not None and txn.declares(target) and suffix in (None, target.suffix):
+    if txn is not None and is_staged(target, suffix):
         with txn.stage(target) as staged:
             yield staged
         return
     created: list[Path] = []
-    tmp, owner = _new_temp_file(target, suffix, created), os.getpid()
+    tmp = (_new_temp_file if create else _new_temp_name)(target, suffix, created)
+    owner = os.getpid()
     done = False
     try:
         with _errors_name_target(tmp, target):

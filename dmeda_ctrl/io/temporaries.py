@@ -253,6 +253,22 @@ def _new_temp_file(target: Path, suffix: str | None, created: list[Path] | None 
     return Path(tmp)
 
 
+def _new_temp_name(target: Path, suffix: str | None, created: list[Path] | None = None) -> Path:
+    """A free name for a temporary beside *target*, not created (:func:`_new_temp_file` without the file).
+
+    Whoever creates it must do so exclusively (``O_CREAT | O_EXCL``): the name is random, so
+    only another process's file of the same name, unlikely, makes that fail.
+    """
+    try:
+        made = _make_parents(target.parent)
+        if created is not None:
+            created.extend(made)
+        clean_stale_temporaries(target.parent)
+    except OSError as exc:
+        raise _write_error(exc, target) from exc
+    return target.parent / f"{_temp_prefix(target)}{os.urandom(6).hex()}{suffix or target.suffix or '.tmp'}"
+
+
 def _replace(tmp: Path, target: Path) -> None:
     try:
         os.chmod(tmp, 0o666 & ~_umask())

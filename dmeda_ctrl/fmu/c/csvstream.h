@@ -1,8 +1,9 @@
 /* The writer threads of streamed tables (dmeda_ctrl.fmu.csvstream), included by csvfmt.c.
  *
- * dmeda_csv_stream_open hands a table to a writer thread that formats the rows said ready
- * (dmeda_csv_stream_ready), a block of at most block_rows at a time, and appends them to the
- * file descriptor fd, never taking rows beyond the limit dmeda_csv_stream_split sets.  It needs
+ * dmeda_csv_stream_open hands a table to a writer thread that opens its file (a new one, or an
+ * existing one it empties) and writes the header there, off the caller's path, then formats the
+ * rows said ready (dmeda_csv_stream_ready), a block of at most block_rows at a time, and
+ * appends them, never taking rows beyond the limit dmeda_csv_stream_split sets.  It needs
  * no Python and no GIL, so the stepping loop is never kept waiting by it.  A non-finite value
  * or a failed write stops it before anything of that block is written; the state says which
  * (dmeda_csv_stream_facts).  dmeda_csv_stream_stop makes it take no new block and waits until
@@ -18,7 +19,9 @@
  * none of the parent's threads: its pool starts empty, and a table opened by the parent is
  * neither waited for nor freed there. */
 
+#include <fcntl.h>
 #include <sched.h>
+#include <sys/stat.h>
 #include <sys/types.h>
 
 #define MAX_PARKED 4
@@ -32,17 +35,21 @@ typedef struct {
     const char **cols;
     intptr_t *strides;
     intptr_t *kinds;
-    int fd;
+    int fd, create;         /* fd: -1 until the writer has opened the file */
+    char *path, *header;    /* the file and its first line (copies) */
+    long header_len;
     long block_rows;
     pid_t pid; /* the process that opened it (a forked child does not wait for its writer) */
     pthread_mutex_t mu;
     pthread_cond_t cv; /* both the writer and the closing thread wait on it */
     /* shared with the spinning side: written with atomic stores (under mu), spun on with atomic loads */
     long ready, limit;
-    int stop, finish, done; /* finish: take what is left up to the limit, then end; done: the writer left */
+    int stop, finish, done, aborted; /* finish: take what is left up to the limit, then end;
+                                        done: the writer left; aborted: stopped "now" */
     long taken;              /* the writer's (read by the others under mu) */
     int writer_sleeps, closer_sleeps;
     long err, bad, bytes, batches, cpu_ns; /* err: 0, an errno, -1 non-finite (row*ncols+col in bad), -2 memory */
+    int open_failed;                       /* err is the opening's (or the header's) */
 } csv_stream;
 
 struct csv_worker {
@@ -133,21 +140,40 @@ static void wait_for_rows(csv_stream *s) {
     }
 }
 
+/* Open the file (O_EXCL when new; an existing one emptied if it is not) and write the header;
+   0 or an errno.  *fd is the descriptor (-1 if it could not be opened). */
+static int open_file(const csv_stream *s, int *fd) {
+    *fd = open(s->path, O_WRONLY | O_CLOEXEC | (s->create ? O_CREAT | O_EXCL : 0), 0666);
+    if (*fd < 0) return errno ? errno : EIO;
+    struct stat st;
+    if (!s->create && (fstat(*fd, &st) != 0 || (st.st_size > 0 && ftruncate(*fd, 0) != 0))) return errno ? errno : EIO;
+    return write_all(*fd, s->header, s->header_len);
+}
+
 /* Write the table until it is stopped, finished or fails; then mark it done (never touched again). */
 static void stream_work(csv_stream *s, char *buf) {
     struct timespec t0, t1;
-    int timed = clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t0) == 0;
+    int timed = clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t0) == 0, fd = -1, err = 0;
+    int skip = LOAD(s->aborted); /* abandoned before it began: no file */
+    if (!skip) err = open_file(s, &fd); /* not under mu: the producer never waits for it */
     pthread_mutex_lock(&s->mu);
-    for (;;) {
+    s->fd = fd;
+    if (err) {
+        s->err = err;
+        s->open_failed = 1;
+    } else if (!skip) {
+        s->bytes = s->header_len;
+    }
+    while (!s->err && !skip) {
         wait_for_rows(s);
         long end = s->ready < s->limit ? s->ready : s->limit;
         if (s->stop || end - s->taken <= 0) break;
         long r0 = s->taken, r1 = end - r0 > s->block_rows ? r0 + s->block_rows : end;
         s->taken = r1;
         pthread_mutex_unlock(&s->mu);
-        long bad = -1, err = 0;
+        long bad = -1;
         long size = dmeda_csv_rows(s->ncols, r0, r1 - r0, (const char *const *)s->cols, s->strides, s->kinds, buf, &bad);
-        if (size >= 0) err = write_all(s->fd, buf, size);
+        err = size >= 0 ? write_all(fd, buf, size) : 0;
         pthread_mutex_lock(&s->mu);
         if (size == -1) {
             s->err = -1;
@@ -260,23 +286,29 @@ static int hand_over(csv_stream *s, size_t need) {
 }
 
 static void stream_free(csv_stream *s) {
+    free(s->path);
+    free(s->header);
     free(s->cols);
     free(s->strides);
     free(s->kinds);
     free(s);
 }
 
-/* NULL when memory or a thread cannot be had. */
+/* The table of file path (create: a new file, else an existing one), header and columns; NULL
+   when memory or a thread cannot be had. */
 void *dmeda_csv_stream_open(int ncols, const char *const *cols, const intptr_t *strides, const intptr_t *kinds,
-                            long nrows, int fd, long block_rows) {
+                            long nrows, const char *path, int create, const char *header, long header_len,
+                            long block_rows) {
     csv_stream *s = calloc(1, sizeof(csv_stream));
     if (!s) return NULL;
     size_t n = (size_t)(ncols > 0 ? ncols : 1);
     s->cols = malloc(n * sizeof(char *));
     s->strides = malloc(n * sizeof(intptr_t));
     s->kinds = malloc(n * sizeof(intptr_t));
+    s->path = strdup(path);
+    s->header = malloc((size_t)header_len + 1);
     s->block_rows = block_rows > 0 ? block_rows : 1;
-    if (!s->cols || !s->strides || !s->kinds) {
+    if (!s->cols || !s->strides || !s->kinds || !s->path || !s->header) {
         stream_free(s);
         return NULL;
     }
@@ -285,8 +317,11 @@ void *dmeda_csv_stream_open(int ncols, const char *const *cols, const intptr_t *
         s->strides[c] = strides[c];
         s->kinds[c] = kinds[c];
     }
+    memcpy(s->header, header, (size_t)header_len);
+    s->header_len = header_len;
+    s->create = create;
     s->ncols = ncols;
-    s->fd = fd;
+    s->fd = -1;
     s->limit = nrows;
     s->pid = getpid();
     pthread_mutex_init(&s->mu, NULL);
@@ -335,6 +370,7 @@ long dmeda_csv_stream_stop(void *h, int now) {
     csv_stream *s = h;
     if (s->pid != getpid()) return 0; /* a forked child: the writer is the parent's */
     pthread_mutex_lock(&s->mu);
+    if (now) STORE(s->aborted, 1);
     if (now || !s->finish) STORE(s->stop, 1);
     if (s->writer_sleeps) pthread_cond_signal(&s->cv);
     pthread_mutex_unlock(&s->mu);
@@ -354,7 +390,8 @@ long dmeda_csv_stream_stop(void *h, int now) {
     return taken;
 }
 
-/* err, bad, bytes, batches, writer CPU [ns] (after the stop) into out[0..4]. */
+/* err, bad, bytes (the header's included), batches, writer CPU [ns], the file's descriptor (-1:
+   not open), whether err is the opening's (after the stop) into out[0..6]. */
 void dmeda_csv_stream_facts(void *h, long *out) {
     csv_stream *s = h;
     pthread_mutex_lock(&s->mu);
@@ -363,10 +400,13 @@ void dmeda_csv_stream_facts(void *h, long *out) {
     out[2] = s->bytes;
     out[3] = s->batches;
     out[4] = s->cpu_ns;
+    out[5] = s->fd;
+    out[6] = s->open_failed;
     pthread_mutex_unlock(&s->mu);
 }
 
-/* Stop (if not stopped) and release; the caller closes the file.  In a forked child, nothing. */
+/* Stop (if not stopped) and release; the caller closes the file (its descriptor: out[5] of the
+   facts).  In a forked child, nothing. */
 void dmeda_csv_stream_free(void *h) {
     csv_stream *s = h;
     if (s->pid != getpid()) return;
