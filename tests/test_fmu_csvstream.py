@@ -331,7 +331,7 @@ def test_a_failed_rename_or_close_at_close_frees_the_writer_and_closes_the_file_
 
     freed = _count_frees(monkeypatch)
 
-    def refused(tmp, target):
+    def refused(tmp, target, chmod=True):
         raise PermissionError(13, "Permission denied")
 
     columns = {"time": np.arange(100.0), "x": np.zeros(100)}
@@ -492,6 +492,9 @@ def test_the_compiled_writer_creates_the_file_itself_and_a_failure_there_names_t
     assert stream._fd == -1  # nothing opened on this thread
     stream.close(500)
     assert (tmp_path / "ok.csv").read_bytes() == csvwrite.csv_bytes(full)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (tmp_path / "ok.csv").stat().st_mode & 0o777 == 0o666 & ~umask  # as any new file's
     monkeypatch.setattr(temporaries.os, "urandom", lambda n: b"\x01" * n)
     taken = tmp_path / f".run.csv.dmeda-tmp-{os.getpid()}-{'01' * 6}.csv"
     taken.write_text("another's")

@@ -317,8 +317,8 @@ def atomic_path(path: _PathLike, suffix: str | None = None, create: bool = True)
         Suffix of the temporary (default: that of *path*).
     create : bool
         Create the temporary (empty).  With False, a free name for it is yielded, to be
-        created exclusively (``O_CREAT | O_EXCL``) by the block; a staged output's temporary
-        exists either way.
+        created exclusively (``O_CREAT | O_EXCL``, mode ``0o666``: the umask applies) by the
+        block; a staged output's temporary exists either way.
 
     Yields
     ------
@@ -338,15 +338,14 @@ def atomic_path(path: _PathLike, suffix: str | None = None, create: bool = True)
     try:
         with _errors_name_target(tmp, target):
             yield tmp
-        _replace(tmp, target)
+        _replace(tmp, target, chmod=create)  # the block created it with a new file's mode
         done = True
     finally:
         # a forked child that drops the block (its copy collected) leaves the parent's file alone
-        if os.getpid() == owner:
+        if not done and os.getpid() == owner:
             if os.path.lexists(tmp):
                 tmp.unlink()
-            if not done:
-                _remove_created(created)
+            _remove_created(created)
 
 
 def open_temporary_fd(tmp: _PathLike) -> int:

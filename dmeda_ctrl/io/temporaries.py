@@ -269,9 +269,11 @@ def _new_temp_name(target: Path, suffix: str | None, created: list[Path] | None 
     return target.parent / f"{_temp_prefix(target)}{os.urandom(6).hex()}{suffix or target.suffix or '.tmp'}"
 
 
-def _replace(tmp: Path, target: Path) -> None:
+def _replace(tmp: Path, target: Path, chmod: bool = True) -> None:
+    """Rename *tmp* onto *target*; *chmod*: first give it a new file's mode (mkstemp made it 0600)."""
     try:
-        os.chmod(tmp, 0o666 & ~_umask())
+        if chmod:
+            os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, target)
     except OSError as exc:
         raise _write_error(exc, target) from exc
