@@ -528,3 +528,65 @@ def test_a_failed_block_write_of_the_compiled_writer_reaches_the_producer_and_le
         resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
     stream.abort()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_stream_dropped_while_the_python_writer_formats_its_block_is_aborted_by_that_writer(
+    tmp_path, monkeypatch
+):
+    """The writer's own reference is the last one: released after its block, the stream's
+    __del__ (an abort) runs on the writer thread and must not wait for that very block (it did,
+    forever, and the temporary stayed)."""
+    import threading
+
+    monkeypatch.setattr(csvstream, "_C_WRITER", False)
+    stream = csvstream.CSVStream(tmp_path / "r.csv", _table(2000, seed=14))
+    blocks = stream._writer._blocks
+    rows, started, go = blocks.rows, threading.Event(), threading.Event()
+
+    def held_rows(*args, **kwargs):
+        started.set()
+        go.wait(30)
+        yield from rows(*args, **kwargs)
+
+    blocks.rows = held_rows
+    stream.rows_ready(100)
+    assert started.wait(30)  # the writer holds the stream (a strong reference) in its block
+    del stream
+    go.set()
+    deadline = time.monotonic() + 10
+    while list(tmp_path.iterdir()) and time.monotonic() < deadline:
+        time.sleep(1e-3)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_stream_in_a_cycle_collected_as_its_python_writer_takes_a_block_is_aborted(tmp_path, monkeypatch):
+    """The collector clears the writer's weak reference, then runs __del__ (an abort, which
+    waits for the writer's block): the writer, finding its stream gone, must still end the
+    block (it returned with the block unfinished: the collection waited forever)."""
+    import gc
+    import threading
+    import weakref
+
+    monkeypatch.setattr(csvstream, "_C_WRITER", False)
+    stream = csvstream.CSVStream(tmp_path / "r.csv", _table(2000, seed=15))
+    stream.cycle = stream  # collected by the cycle collector only
+    gone, main, real = weakref.ref(stream), threading.get_ident(), time
+
+    class HeldClock:  # the writer, having taken its block, reads its clock until the stream is unreachable
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        def thread_time(self):
+            deadline = real.monotonic() + 30
+            while threading.get_ident() != main and gone() is not None and real.monotonic() < deadline:
+                real.sleep(1e-3)
+            return real.thread_time()
+
+    monkeypatch.setattr(csvstream, "time", HeldClock())
+    stream.rows_ready(100)
+    del stream
+    collector = threading.Thread(target=gc.collect, daemon=True)
+    collector.start()
+    collector.join(10)
+    assert not collector.is_alive(), "the collection hung in the stream's abort"
+    assert list(tmp_path.iterdir()) == []

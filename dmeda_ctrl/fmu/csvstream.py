@@ -477,18 +477,16 @@ class _PythonWriter:
                 self._taken, self._busy = r1, True
             cpu, stream = time.thread_time(), self._stream()
             try:
-                if stream is None:  # dropped while this block was taken: nobody reads on
-                    return
-                for piece in stream._pieces(r0, r1, self._blocks):
-                    self._facts["writer_bytes"] += _write_all(stream._fd, piece)
-                self._facts["batches"] += 1
+                if stream is not None:  # else dropped while this block was taken: nobody reads on
+                    for piece in stream._pieces(r0, r1, self._blocks):
+                        self._facts["writer_bytes"] += _write_all(stream._fd, piece)
+                    self._facts["batches"] += 1
             except BaseException as exc:  # noqa: BLE001 - handed to the producer (rows_ready/close)
                 self._error = exc
-            finally:
-                del stream
-            with self._cond:
+            with self._cond:  # the block is done before this thread may return or drop the stream:
                 self._facts["writer_cpu_seconds"] += time.thread_time() - cpu
-                self._busy = False
-                self._cond.notify_all()
-                if self._error is not None:
-                    return
+                self._busy = False  # an abort waits for this (the stream's __del__ too, maybe
+                self._cond.notify_all()  # on this very thread when its reference is the last)
+            if stream is None or self._error is not None:
+                return
+            del stream  # not kept while waiting for rows: a dropped stream is collected, aborted
