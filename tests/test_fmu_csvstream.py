@@ -481,7 +481,8 @@ def test_the_compiled_writer_creates_the_file_itself_and_a_failure_there_names_t
     tmp_path, monkeypatch
 ):
     """The temporary is created by the writer thread (O_EXCL): a name that exists already is
-    refused at the next call, as an error about the user's file (never the temporary's name)."""
+    refused at the next call, as an error about the user's file (never the temporary's name),
+    and the file of that name, not the toolbox's, stays."""
     from dmeda_ctrl.errors import OutputPathError
     from dmeda_ctrl.io import temporaries
 
@@ -504,6 +505,7 @@ def test_the_compiled_writer_creates_the_file_itself_and_a_failure_there_names_t
         stream.close(500)
     assert "dmeda-tmp" not in str(err.value)
     assert not (tmp_path / "run.csv").exists()
+    assert taken.read_text() == "another's"  # not the toolbox's file: left alone
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="sets RLIMIT_FSIZE (POSIX)")

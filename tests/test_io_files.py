@@ -422,3 +422,29 @@ def test_a_child_forked_inside_atomic_path_that_drops_the_block_leaves_the_tempo
     assert os.waitstatus_to_exitcode(status) == 0 and tmp.exists()
     block.__exit__(None, None, None)
     assert (tmp_path / "out.txt").read_text() == "parent"
+
+
+def test_atomic_path_without_create_removes_only_a_temporary_the_block_created(tmp_path):
+    """create=False: the block creates the temporary exclusively.  Failing after that, the
+    temporary goes; failing *because* the name exists (EEXIST on its name), the file there is
+    not the toolbox's and stays (the error names the user's file); never created, nothing."""
+    with pytest.raises(OSError, match="disk"), atomic_path(tmp_path / "a.txt", create=False) as tmp:
+        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL))
+        raise OSError(errno.ENOSPC, "disk full")
+    assert _names(tmp_path) == []
+    with (
+        pytest.raises(OutputPathError, match=r"cannot write '.*b\.txt': File exists") as err,
+        atomic_path(tmp_path / "b.txt", create=False) as tmp,
+    ):
+        tmp.write_text("another's")  # a file of that name appears first
+        os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL)
+    assert "dmeda-tmp" not in str(err.value) and tmp.read_text() == "another's"
+    tmp.unlink()
+    with pytest.raises(ValueError, match="before"), atomic_path(tmp_path / "c.txt", create=False):
+        raise ValueError("before the file")
+    assert _names(tmp_path) == []
+    with atomic_path(tmp_path / "d.txt", create=False) as tmp:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        os.write(fd, b"d")
+        os.close(fd)
+    assert (tmp_path / "d.txt").read_bytes() == b"d" and _names(tmp_path) == ["d.txt"]

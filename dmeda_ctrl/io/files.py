@@ -20,6 +20,7 @@ from typing import Any, BinaryIO
 from ..errors import OutputPathError
 from .temporaries import (
     _errors_name_target,
+    _names_temp,
     _new_temp_file,
     _new_temp_name,
     _old_name,
@@ -318,7 +319,9 @@ def atomic_path(path: _PathLike, suffix: str | None = None, create: bool = True)
     create : bool
         Create the temporary (empty).  With False, a free name for it is yielded, to be
         created exclusively (``O_CREAT | O_EXCL``, mode ``0o666``: the umask applies) by the
-        block; a staged output's temporary exists either way.
+        block; a staged output's temporary exists either way.  A block that raises the
+        :class:`FileExistsError` of that creation (naming the temporary) leaves the file of
+        that name alone: it is not the toolbox's.
 
     Yields
     ------
@@ -334,16 +337,21 @@ def atomic_path(path: _PathLike, suffix: str | None = None, create: bool = True)
     created: list[Path] = []
     tmp = (_new_temp_file if create else _new_temp_name)(target, suffix, created)
     owner = os.getpid()
-    done = False
+    done = another = False
     try:
         with _errors_name_target(tmp, target):
-            yield tmp
+            try:
+                yield tmp
+            except FileExistsError as exc:
+                # the block's exclusive creation of the temporary failed: what has its name is not ours
+                another = not create and _names_temp(exc, [tmp])
+                raise
         _replace(tmp, target, chmod=create)  # the block created it with a new file's mode
         done = True
     finally:
         # a forked child that drops the block (its copy collected) leaves the parent's file alone
         if not done and os.getpid() == owner:
-            if os.path.lexists(tmp):
+            if not another and os.path.lexists(tmp):
                 tmp.unlink()
             _remove_created(created)
 
