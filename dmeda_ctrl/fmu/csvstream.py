@@ -12,8 +12,9 @@ block of rows costs a thread's start or a wake-up between CPUs.  Otherwise the w
 Python thread around the same formatter (or the ``repr`` fallback).
 
 A process forked while a stream is open leaves it alone: there, dropping or aborting it
-neither removes the parent's temporary nor waits for the parent's writer, and closing it is
-refused.
+neither removes the parent's temporary nor waits for the parent's writer, and saying rows
+ready or closing it is refused (the writer's lock may have been held at the fork, for ever
+in the child).
 """
 
 from __future__ import annotations
@@ -188,8 +189,10 @@ class CSVStream:
         DivergenceError, OSError
             What stopped the writer (a non-finite value, a failed write).
         ValueError
-            The stream is closed or aborted (its writer is gone).
+            The stream is closed or aborted (its writer is gone), or this is a process
+            forked from the one that opened it.
         """
+        self._check_owner()
         if self._closed:
             raise ValueError("the CSV stream is closed")
         rows = min(int(rows), self._n)
