@@ -594,3 +594,22 @@ def test_a_stream_in_a_cycle_collected_as_its_python_writer_takes_a_block_is_abo
     collector.join(10)
     assert not collector.is_alive(), "the collection hung in the stream's abort"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_stream_dropped_unclosed_is_aborted_at_once_not_at_a_cyclic_collection(tmp_path, writer):
+    """The stream is in no reference cycle (the compiled writer's wrapper referred back to it):
+    dropped, it aborts there and then, even with the cyclic collector off."""
+    import gc
+
+    stream = csvstream.CSVStream(tmp_path / "r.csv", _numeric(3000, seed=16))
+    stream.rows_ready(1000)
+    deadline = time.monotonic() + 30
+    while not list(tmp_path.iterdir()) and time.monotonic() < deadline:
+        time.sleep(1e-3)  # the compiled writer has created its temporary
+    assert list(tmp_path.iterdir())
+    gc.disable()
+    try:
+        del stream
+        assert list(tmp_path.iterdir()) == []
+    finally:
+        gc.enable()

@@ -322,8 +322,11 @@ class _CWriter:
 
     def __init__(self, stream: CSVStream, lib: Any, block_bytes: int, file: tuple[Any, bool, bytes]) -> None:
         """*file*: the temporary's path, whether it is to be created (else emptied), the header."""
-        self._stream, self._lib = stream, lib
-        # the pointers stay valid: the stream keeps its columns
+        # the stream's names and columns, not the stream: a reference to it would make a cycle,
+        # and a stream dropped unclosed would be aborted only by a cyclic collection (its
+        # temporary left meanwhile, its writer busy); the pointers stay valid: this keeps them
+        self._names, self._columns, self._min_split = stream.names, stream._columns, _min_split(stream)
+        self._lib = lib
         self._args = csvwrite.column_arguments(stream._columns)
         row_bytes = csvwrite.MAX_CELL * len(stream.names) + 1
         per_block = max(1, block_bytes // row_bytes)
@@ -351,7 +354,7 @@ class _CWriter:
             self._read_error()
 
     def split(self, rows: int) -> int:
-        return int(self._lib.dmeda_csv_stream_split(self._h, rows, _min_split(self._stream)))
+        return int(self._lib.dmeda_csv_stream_split(self._h, rows, self._min_split))
 
     def stop(self, now: bool = False) -> int:
         if self._h is not None and self._taken is None:
@@ -381,9 +384,9 @@ class _CWriter:
     def _read_error(self) -> None:
         err, bad, *_, opening = self._facts()
         if err == -1:
-            row, col = divmod(bad, len(self._stream.names))
+            row, col = divmod(bad, len(self._names))
             try:
-                _refuse_nonfinite(self._stream.names, self._stream._columns, row, col)
+                _refuse_nonfinite(self._names, self._columns, row, col)
             except DivergenceError as exc:
                 self._error = exc
         elif err == -2:
