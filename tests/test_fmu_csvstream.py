@@ -442,7 +442,8 @@ def test_writer_threads_are_reused_and_at_most_four_wait(tmp_path):
 def test_a_forked_child_leaves_the_parents_table_alone_and_streams_its_own(tmp_path, writer):
     """A child forked while a table is open: dropping or aborting the parent's stream there
     neither removes the parent's temporary nor waits for a writer the child does not have;
-    saying rows ready or closing it there is refused; a table of its own is written (its writer pool starts empty)."""
+    saying rows ready or closing it there is refused; a table of its own is written (its
+    writer pool starts empty)."""
     import gc
 
     full = _numeric(3000, seed=5)
