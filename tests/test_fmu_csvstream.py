@@ -614,3 +614,24 @@ def test_a_stream_dropped_unclosed_is_aborted_at_once_not_at_a_cyclic_collection
         assert list(tmp_path.iterdir()) == []
     finally:
         gc.enable()
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="counts threads in /proc")
+def test_a_parked_writer_whose_buffer_cannot_grow_goes_back_to_the_pool(tmp_path):
+    """The growth of a parked thread's buffer fails (a fault injected) while another table ends
+    and fills the pool: the thread must park all the same, not wait for ever outside the pool
+    (a thread and its buffer lost).  A C program around csvfmt.c, with realloc replaced."""
+    import subprocess
+    from pathlib import Path
+
+    from dmeda_ctrl.fmu import build
+
+    source = Path(__file__).resolve().parent / "fixtures" / "fmu" / "csvstream_pool.c"
+    c_dir = Path(csvwrite.__file__).resolve().parent / "c"
+    (tmp_path / "csvfmt_pow10.h").write_text(csvwrite._header())
+    program, files = tmp_path / "csvstream_pool", tmp_path / "tables"
+    files.mkdir()
+    cc = [build.find_compiler(), "-O1", "-pthread", f"-I{c_dir}", f"-I{tmp_path}", str(source)]
+    subprocess.run([*cc, "-o", str(program)], check=True, capture_output=True, timeout=120)
+    run = subprocess.run([str(program), str(files)], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stdout + run.stderr

@@ -10,8 +10,9 @@
  * it has left the table.
  *
  * The threads outlive their tables: a thread whose table is done parks (at most MAX_PARKED
- * wait; more end) and the next table takes it, so a table costs neither a thread's start nor
- * its join.  Waiting is spinning first: a thread waiting for rows checks for them for up to
+ * wait, but one taken for a table it could not serve goes back; more end) and the next
+ * table takes it, so a table costs neither a thread's start nor its join.  Waiting is
+ * spinning first: a thread waiting for rows checks for them for up to
  * SPIN_ROWS_NS before it sleeps, and the closing thread waits for the writer's last block the
  * same way.  A sleeping thread on another CPU is woken by an interrupt between CPUs, which under
  * a hypervisor costs the waking thread some ten microseconds each time: a stepping loop that
@@ -196,13 +197,15 @@ static void stream_work(csv_stream *s, char *buf) {
     pthread_mutex_unlock(&s->mu); /* the last touch of s */
 }
 
-/* Park w (1), or 0 when MAX_PARKED already wait (then the thread ends). */
-static int park(csv_worker *w) {
+/* Park w (1), or 0 when MAX_PARKED already wait (then the thread ends); with force, park it
+   all the same (a thread waiting for a job, taken from the pool and not given one: back it goes,
+   or it would wait for ever outside the pool). */
+static int park(csv_worker *w, int force) {
     pthread_mutex_lock(&w->mu);
     w->job = NULL;
     pthread_mutex_unlock(&w->mu);
     pthread_mutex_lock(&pool_mu);
-    int ok = parked_count < MAX_PARKED;
+    int ok = force || parked_count < MAX_PARKED;
     if (ok) {
         w->next = parked;
         parked = w;
@@ -224,7 +227,7 @@ static void *worker_main(void *arg) {
         csv_stream *s = w->job;
         pthread_mutex_unlock(&w->mu);
         stream_work(s, w->buf);
-        if (!park(w)) break;
+        if (!park(w, 0)) break;
     }
     pthread_mutex_destroy(&w->mu);
     pthread_cond_destroy(&w->cv);
@@ -247,7 +250,7 @@ static int hand_over(csv_stream *s, size_t need) {
         if (w->buf_size < need) {
             char *grown = realloc(w->buf, need);
             if (!grown) {
-                park(w);
+                park(w, 1); /* the pool may have refilled meanwhile: one more waits, for a while */
                 return 0;
             }
             w->buf = grown;
