@@ -575,13 +575,15 @@ def test_a_stream_in_a_cycle_collected_as_its_python_writer_takes_a_block_is_abo
     monkeypatch.setattr(csvstream, "_C_WRITER", False)
     stream = csvstream.CSVStream(tmp_path / "r.csv", _table(2000, seed=15))
     stream.cycle = stream  # collected by the cycle collector only
-    gone, main, real = weakref.ref(stream), threading.get_ident(), time
+    gone, main, real, taken = weakref.ref(stream), threading.get_ident(), time, threading.Event()
 
     class HeldClock:  # the writer, having taken its block, reads its clock until the stream is unreachable
         def __getattr__(self, name):
             return getattr(real, name)
 
         def thread_time(self):
+            if threading.get_ident() != main:
+                taken.set()
             deadline = real.monotonic() + 30
             while threading.get_ident() != main and gone() is not None and real.monotonic() < deadline:
                 real.sleep(1e-3)
@@ -589,6 +591,7 @@ def test_a_stream_in_a_cycle_collected_as_its_python_writer_takes_a_block_is_abo
 
     monkeypatch.setattr(csvstream, "time", HeldClock())
     stream.rows_ready(100)
+    assert taken.wait(30)  # the writer has taken rows 0..99
     del stream
     collector = threading.Thread(target=gc.collect, daemon=True)
     collector.start()
