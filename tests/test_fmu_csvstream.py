@@ -638,3 +638,11 @@ def test_a_parked_writer_whose_buffer_cannot_grow_goes_back_to_the_pool(tmp_path
     subprocess.run([*cc, "-o", str(program)], check=True, capture_output=True, timeout=120)
     run = subprocess.run([str(program), str(files)], capture_output=True, text=True, timeout=60)
     assert run.returncode == 0, run.stdout + run.stderr
+
+
+def test_a_file_name_with_a_nul_is_refused_before_any_file_is_made(tmp_path, writer):
+    """As os.open refuses it: the compiled writer opened the name cut at the NUL (another file,
+    left behind with the whole table, the error only at the rename)."""
+    with pytest.raises(ValueError, match="embedded null byte"):
+        csvstream.CSVStream(os.path.join(tmp_path, "a\0b.csv"), _numeric(30, seed=17))
+    assert list(tmp_path.iterdir()) == []

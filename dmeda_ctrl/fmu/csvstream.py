@@ -331,12 +331,14 @@ class _CWriter:
         row_bytes = csvwrite.MAX_CELL * len(stream.names) + 1
         per_block = max(1, block_bytes // row_bytes)
         path, create, header = file
-        self._path = os.fspath(path)
+        self._path, name = os.fspath(path), os.fsencode(path)
+        if b"\0" in name:  # C would open the name cut at the NUL: another file (as os.open refuses it)
+            raise ValueError("embedded null byte")
         handle = lib.dmeda_csv_stream_open(
             len(stream.names),
             *self._args[:3],
             stream._n,
-            os.fsencode(path),
+            name,
             int(create),
             header,
             len(header),
