@@ -728,11 +728,16 @@ def test_helper_cache_key_follows_the_includes_of_included_files(monkeypatch, tm
 def test_helper_cache_rebuilds_a_truncated_entry_instead_of_crashing(monkeypatch, tmp_path, cache_root, kept):
     """An entry cut short (a crash before its blocks reached the disk, a copy that ran out of
     room): the loader maps it and the process died of SIGBUS (or, at 90 %, loaded a library
-    without its section headers) in every later run. Its ELF headers say it is short: rebuilt."""
+    without its section headers) in every later run. Its ELF headers say it is short: rebuilt.
+
+    The entry is built and loaded in another process: cut short under this one's mapping of
+    it, it would fault this process (the test worker) at its next look at its libraries, at
+    the latest at exit."""
     log = _logging_compiler(tmp_path, monkeypatch)
-    lib = build.helper_library("cloop.c", "the loop")
-    entry = Path(lib._name)
-    assert not helper_cache._truncated(entry)
+    built = subprocess.run([sys.executable, "-c", _LOAD_LOOP], capture_output=True, text=True, timeout=120)
+    assert built.returncode == 0, built.stderr[-500:]
+    entry = Path(built.stdout.strip())
+    assert entry.is_file() and _compilations(log) == 1 and not helper_cache._truncated(entry)
     data = entry.read_bytes()
     entry.write_bytes(data[: int(len(data) * kept)])
     assert helper_cache._truncated(entry)
