@@ -15,6 +15,7 @@ from dmeda_ctrl.io import (
     atomic_write_bytes,
     atomic_write_text,
     check_output_file,
+    is_staged,
     output_directory,
 )
 
@@ -448,3 +449,15 @@ def test_atomic_path_without_create_removes_only_a_temporary_the_block_created(t
         os.write(fd, b"d")
         os.close(fd)
     assert (tmp_path / "d.txt").read_bytes() == b"d" and _names(tmp_path) == ["d.txt"]
+
+
+def test_is_staged_says_whether_atomic_path_writes_to_the_transactions_temporary(tmp_path):
+    out, other = tmp_path / "run.csv", tmp_path / "other.csv"
+    assert not is_staged(out)  # no transaction
+    with OutputFiles({"--csv": out}):
+        assert is_staged(out) and is_staged(str(out)) and not is_staged(other)
+        assert not is_staged(out, suffix=".tmp")  # atomic_path would not stage it either
+        with atomic_path(out) as tmp:
+            assert tmp.exists()  # the staged temporary, made when the output was declared
+            tmp.write_text("x")
+    assert out.read_text() == "x" and not is_staged(out)

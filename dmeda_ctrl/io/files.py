@@ -298,8 +298,11 @@ def is_staged(path: _PathLike, suffix: str | None = None) -> bool:
     bool
         True if the write goes to the active :class:`OutputFiles`' temporary of *path*.
     """
-    txn, target = _TRANSACTION.get(), Path(path)
-    return txn is not None and txn.declares(target) and suffix in (None, target.suffix)
+    txn = _TRANSACTION.get()
+    if txn is None:  # the usual case outside a command: no path to resolve
+        return False
+    target = Path(path)
+    return txn.declares(target) and suffix in (None, target.suffix)
 
 
 @contextlib.contextmanager
