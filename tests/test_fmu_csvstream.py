@@ -228,7 +228,7 @@ def test_a_failed_write_of_the_writer_reaches_the_producer_and_leaves_nothing(tm
     monkeypatch.setattr(csvstream, "_write_all", header_only_once)
     stream = csvstream.CSVStream(tmp_path / "r.csv", _table(200, seed=10))
     stream.rows_ready(200)
-    with pytest.raises(OSError, match="No space left on device"):
+    with pytest.raises(OSError, match=r"cannot write .*r\.csv.: No space left on device"):
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
             stream.rows_ready(200)
@@ -283,7 +283,7 @@ def test_a_failed_write_at_close_removes_the_file_and_frees_the_writer_once(tmp_
     monkeypatch.setattr(csvstream, "_write_all", failing_write_all)
     columns = {f"c{j}": np.arange(1000.0) + j for j in range(64)}  # 256 rows are split at close
     with (
-        pytest.raises(OSError, match="No space left on device"),
+        pytest.raises(OSError, match=r"cannot write .*r\.csv.: No space left on device"),
         csvstream.CSVStream(tmp_path / "r.csv", columns) as stream,
     ):
         assert stream._writer.facts()["writer"] == "compiled"
@@ -351,7 +351,7 @@ def test_a_failed_rename_or_close_at_close_frees_the_writer_and_closes_the_file_
     stream = csvstream.CSVStream(tmp_path / "s.csv", columns)
     stream.rows_ready(50)
     monkeypatch.setattr(csvstream.os, "close", failing_close)
-    with pytest.raises(OSError, match="Input/output error"):
+    with pytest.raises(OSError, match=r"cannot write .*s\.csv.: Input/output error"):
         stream.close(100)
     assert len(closed) == 1 and len(freed) == 2 and list(tmp_path.iterdir()) == []
 
@@ -524,7 +524,9 @@ def test_a_failed_block_write_of_the_compiled_writer_reaches_the_producer_and_le
     resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 16, hard))
     try:
         stream = csvstream.CSVStream(tmp_path / "r.csv", full, chunk_bytes=1 << 15)
-        with pytest.raises(OSError, match="File too large"):  # at a later chunk, or at the close
+        with pytest.raises(
+            OSError, match=r"cannot write .*r\.csv.: File too large"
+        ):  # at a later chunk, or at the close
             for rows in range(100, 4001, 100):
                 stream.rows_ready(rows)
                 time.sleep(1e-3)

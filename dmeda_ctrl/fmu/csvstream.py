@@ -145,7 +145,7 @@ class CSVStream:
         create = not is_staged(path)
         self._target = atomic_path(path, create=not compiled)
         tmp = self._target.__enter__()
-        self._fd = -1
+        self._tmp, self._fd = tmp, -1
         try:
             header = (",".join(_quoted_name(k) for k in self.names) + "\n").encode()
             if compiled:
@@ -186,8 +186,9 @@ class CSVStream:
 
         Raises
         ------
-        DivergenceError, OSError
-            What stopped the writer (a non-finite value, a failed write).
+        DivergenceError, OutputWriteError, OutputPathError
+            What stopped the writer: a non-finite value, or a failed write or creation of the
+            file (reported as one of the user's file: ``cannot write 'run.csv': ...``).
         ValueError
             The stream is closed or aborted (its writer is gone), or this is a process
             forked from the one that opened it.
@@ -213,9 +214,9 @@ class CSVStream:
 
         Raises
         ------
-        DivergenceError, OSError
-            What stopped the writer or the rest (the first non-finite row is named); the
-            temporary is removed.
+        DivergenceError, OutputWriteError, OutputPathError
+            What stopped the writer or the rest (the first non-finite row is named; a failed
+            write is reported as one of the user's file); the temporary is removed.
         ValueError
             *rows* outside the ready rows and the columns' length.
         """
@@ -260,7 +261,8 @@ class CSVStream:
                 raise
             os.close(fd)  # once: the descriptor is gone even when this fails
         except BaseException as exc:
-            self._target.__exit__(type(exc), exc, exc.__traceback__)
+            named = self._about_file(exc)
+            self._target.__exit__(type(named), named, exc.__traceback__)  # raises it as the user's file's
             raise
         self._target.__exit__(None, None, None)
         self.stats["bytes"] += self.stats.pop("writer_bytes")
@@ -278,9 +280,17 @@ class CSVStream:
         self._abandon(_Aborted("the CSV stream was abandoned"))
 
     def _fail(self, error: BaseException) -> NoReturn:
-        """Abort on the writer's *error* and raise it (as the target's when it is about the temporary)."""
-        self._abandon(error)  # raises the error naming the user's file, if it named the temporary
+        """Abort on the writer's *error* and raise it (a failed write as one about the user's file)."""
+        error = self._about_file(error)
+        self._abandon(error)  # raises the error naming the user's file, if it names the temporary
         raise error
+
+    def _about_file(self, exc: BaseException) -> BaseException:
+        """A failed write on the file's descriptor (no name: a full disk, an I/O error) as one
+        naming the temporary, which the temporary's context reports as the user's file."""
+        if type(exc) is OSError and exc.errno and exc.filename is None:  # not an OSError subclass
+            return OSError(exc.errno, exc.strerror, os.fspath(self._tmp))
+        return exc
 
     def _abandon(self, cause: BaseException) -> None:
         """Stop the writer, close the file, remove the temporary (*cause* thrown into its context)."""
@@ -367,7 +377,7 @@ class _CWriter:
         """The writer's state (read once it is stopped: it changes no more)."""
         if self._final is not None:
             return self._final
-        out = (ctypes.c_long * 7)()
+        out = (ctypes.c_long * 6)()
         self._lib.dmeda_csv_stream_facts(self._h, out)
         if self._taken is not None:
             self._final = list(out)
@@ -384,7 +394,7 @@ class _CWriter:
         return self._error
 
     def _read_error(self) -> None:
-        err, bad, *_, opening = self._facts()
+        err, bad, *_ = self._facts()
         if err == -1:
             row, col = divmod(bad, len(self._names))
             try:
@@ -393,13 +403,11 @@ class _CWriter:
                 self._error = exc
         elif err == -2:
             self._error = MemoryError("the CSV writer thread could not allocate its scratch space")
-        elif err > 0 and opening:  # named by the temporary: reported as the user's file
+        elif err > 0:  # opening or writing the temporary: reported as the user's file
             self._error = OSError(err, os.strerror(err), self._path)
-        elif err > 0:
-            self._error = OSError(err, f"writing the CSV: {os.strerror(err)}")
 
     def facts(self) -> dict[str, Any]:
-        _, _, written, batches, cpu_ns, _, _ = self._facts()
+        _, _, written, batches, cpu_ns, _ = self._facts()
         return {
             "writer": "compiled",
             "writer_bytes": written,

@@ -50,7 +50,6 @@ typedef struct {
     long taken;              /* the writer's (read by the others under mu) */
     int writer_sleeps, closer_sleeps;
     long err, bad, bytes, batches, cpu_ns; /* err: 0, an errno, -1 non-finite (row*ncols+col in bad), -2 memory */
-    int open_failed;                       /* err is the opening's (or the header's) */
 } csv_stream;
 
 struct csv_worker {
@@ -161,7 +160,6 @@ static void stream_work(csv_stream *s, char *buf) {
     s->fd = fd;
     if (err) {
         s->err = err;
-        s->open_failed = 1;
     } else if (!skip) {
         s->bytes = s->header_len;
     }
@@ -394,7 +392,7 @@ long dmeda_csv_stream_stop(void *h, int now) {
 }
 
 /* err, bad, bytes (the header's included), batches, writer CPU [ns], the file's descriptor (-1:
-   not open), whether err is the opening's (after the stop) into out[0..6]. */
+   not open) (after the stop) into out[0..5]. */
 void dmeda_csv_stream_facts(void *h, long *out) {
     csv_stream *s = h;
     pthread_mutex_lock(&s->mu);
@@ -404,7 +402,6 @@ void dmeda_csv_stream_facts(void *h, long *out) {
     out[3] = s->batches;
     out[4] = s->cpu_ns;
     out[5] = s->fd;
-    out[6] = s->open_failed;
     pthread_mutex_unlock(&s->mu);
 }
 
