@@ -114,16 +114,24 @@ static int block_due(long ready, long limit, long taken, long block_rows) {
     return avail > 0 && avail >= (left < block_rows ? left : block_rows);
 }
 
+/* Round n of a spin-wait: a pause; now and then the clock (0 once *until* has passed) and the
+   CPU given up, for the thread waited for may be waiting for this very CPU (both on one:
+   without it, the whole spin would pass before that thread ran). */
+static int spin_round(unsigned n, long until) {
+    cpu_relax();
+    if (n % 64 == 0) {
+        if (now_ns() > until) return 0;
+        if (n % 256 == 0) sched_yield();
+    }
+    return 1;
+}
+
 /* Spin until the writer has something to do (1) or *until* has passed (0). */
 static int spin_for_rows(csv_stream *s, long until) {
     for (unsigned n = 1;; n++) {
         if (LOAD(s->stop) || LOAD(s->finish) || block_due(LOAD(s->ready), LOAD(s->limit), s->taken, s->block_rows))
             return 1;
-        cpu_relax();
-        if (n % 64 == 0) {
-            if (now_ns() > until) return 0;
-            if (n % 4096 == 0) sched_yield(); /* a thread of the same process may want this CPU */
-        }
+        if (!spin_round(n, until)) return 0;
     }
 }
 
@@ -376,9 +384,7 @@ long dmeda_csv_stream_stop(void *h, int now) {
     if (s->writer_sleeps) pthread_cond_signal(&s->cv);
     pthread_mutex_unlock(&s->mu);
     long until = now_ns() + SPIN_DONE_NS;
-    for (unsigned n = 1; !LOAD(s->done); n++) {
-        cpu_relax();
-        if (n % 64 == 0 && now_ns() > until) break;
+    for (unsigned n = 1; !LOAD(s->done) && spin_round(n, until); n++) {
     }
     pthread_mutex_lock(&s->mu);
     while (!s->done) {
