@@ -237,13 +237,21 @@ def _remove_created(folders: Iterable[Path]) -> None:
             return
 
 
-def _new_temp_file(target: Path, suffix: str | None, created: list[Path] | None = None) -> Path:
-    """A new empty temporary beside *target*; folders made for it are appended to *created*."""
+def _prepare_beside(target: Path, created: list[Path] | None) -> None:
+    """Make *target*'s folder (those made appended to *created*); clean what killed runs left there."""
     try:
         made = _make_parents(target.parent)
         if created is not None:
             created.extend(made)
         clean_stale_temporaries(target.parent)
+    except OSError as exc:
+        raise _write_error(exc, target) from exc
+
+
+def _new_temp_file(target: Path, suffix: str | None, created: list[Path] | None = None) -> Path:
+    """A new empty temporary beside *target*; folders made for it are appended to *created*."""
+    _prepare_beside(target, created)
+    try:
         fd, tmp = tempfile.mkstemp(
             prefix=_temp_prefix(target), suffix=suffix or target.suffix or ".tmp", dir=target.parent
         )
@@ -259,13 +267,7 @@ def _new_temp_name(target: Path, suffix: str | None, created: list[Path] | None 
     Whoever creates it must do so exclusively (``O_CREAT | O_EXCL``): the name is random, so
     only another process's file of the same name, unlikely, makes that fail.
     """
-    try:
-        made = _make_parents(target.parent)
-        if created is not None:
-            created.extend(made)
-        clean_stale_temporaries(target.parent)
-    except OSError as exc:
-        raise _write_error(exc, target) from exc
+    _prepare_beside(target, created)
     return target.parent / f"{_temp_prefix(target)}{os.urandom(6).hex()}{suffix or target.suffix or '.tmp'}"
 
 
