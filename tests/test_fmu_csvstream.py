@@ -648,3 +648,25 @@ def test_a_file_name_with_a_nul_is_refused_before_any_file_is_made(tmp_path, wri
     with pytest.raises(ValueError, match="embedded null byte"):
         csvstream.CSVStream(os.path.join(tmp_path, "a\0b.csv"), _numeric(30, seed=17))
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_compiled_writer_gone_to_sleep_is_woken_by_the_next_rows_not_only_by_the_close(tmp_path):
+    """The producer only stores the word of ready rows while the writer spins for them; once the
+    writer has slept (after its 0.5 ms of spinning) the next rows_ready must wake it, so the rows
+    are written before close() (the file grows to the whole table while the stream is open)."""
+    full = _numeric(3000, seed=11)
+    expected = csvwrite.csv_bytes(full)
+    stream = csvstream.CSVStream(tmp_path / "run.csv", full, chunk_bytes=4096)
+    try:
+        assert isinstance(stream._writer, csvstream._CWriter)
+        deadline = time.monotonic() + 5.0
+        while not stream._writer._words[1] and time.monotonic() < deadline:  # the writer sleeps
+            time.sleep(1e-3)
+        assert stream._writer._words[1], "the writer never went to sleep waiting for rows"
+        stream.rows_ready(len(full["time"]))
+        while os.path.getsize(stream._tmp) < len(expected) and time.monotonic() < deadline:
+            time.sleep(1e-3)
+        assert os.path.getsize(stream._tmp) == len(expected)  # written before the close
+    finally:
+        stream.close(len(full["time"]))
+    assert (tmp_path / "run.csv").read_bytes() == expected

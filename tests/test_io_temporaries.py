@@ -283,6 +283,45 @@ def test_next_write_cleans_stale_temporaries(tmp_path, dead_pid):
     assert _names(tmp_path) == ["x.csv"]
 
 
+def test_a_process_tidies_a_folder_at_its_first_write_there_and_the_next_process_again(
+    tmp_path, dead_pid, monkeypatch
+):
+    """Listing the folder at every write would cost more than writing a small file: a process
+    cleans a folder once; what a run killed since then leaves, the next process cleans."""
+    monkeypatch.setattr(temporaries, "_TIDIED", set())
+    atomic_write_text(tmp_path / "x.csv", "ok")  # the first write here: the folder is tidied
+    stale = tmp_path / f".x.csv.dmeda-tmp-{dead_pid}-k.csv"
+    stale.write_text("half")
+    atomic_write_text(tmp_path / "x.csv", "again")
+    assert stale.exists()  # not listed again by this process
+    (tmp_path / "sub").mkdir()  # another folder: tidied at its first write
+    (tmp_path / "sub" / stale.name).write_text("half")
+    atomic_write_text(tmp_path / "sub" / "x.csv", "ok")
+    assert _names(tmp_path / "sub") == ["x.csv"]
+    code = f"from dmeda_ctrl.io import atomic_write_text; atomic_write_text({str(tmp_path / 'x.csv')!r}, 'new')"
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+    assert _names(tmp_path) == ["sub", "x.csv"] and (tmp_path / "x.csv").read_text() == "new"
+
+
+def test_a_relative_folder_is_tidied_again_after_a_change_of_folder(tmp_path, dead_pid, monkeypatch):
+    """The same relative name is another folder after a chdir: it is not taken as tidied."""
+    monkeypatch.setattr(temporaries, "_TIDIED", set())
+    for name in ("a", "b"):
+        (tmp_path / name / "out").mkdir(parents=True)
+        (tmp_path / name / "out" / f".x.csv.dmeda-tmp-{dead_pid}-k.csv").write_text("half")
+        monkeypatch.chdir(tmp_path / name)
+        atomic_write_text(Path("out") / "x.csv", "ok")
+        assert _names(tmp_path / name / "out") == ["x.csv"]
+
+
+def test_the_memory_of_tidied_folders_is_bounded(tmp_path, monkeypatch):
+    monkeypatch.setattr(temporaries, "_TIDIED", set())
+    monkeypatch.setattr(temporaries, "_TIDIED_MAX", 3)
+    for i in range(7):
+        atomic_write_text(tmp_path / f"d{i}" / "x.csv", "ok")
+        assert len(temporaries._TIDIED) <= 3
+
+
 def test_stale_fmu_folders(tmp_path, dead_pid):
     (tmp_path / f"dmeda_fmu_{dead_pid}_abc").mkdir()
     (tmp_path / f"dmeda_fmu_{os.getpid()}_def").mkdir()

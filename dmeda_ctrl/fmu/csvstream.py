@@ -49,6 +49,11 @@ WRITER_BLOCK_BYTES = 1 << 17
 #: fresh buffer: its page faults, about 0.1 ms).
 _MIN_SPLIT_CELLS = 16384
 
+#: This process's id (the one element), renewed in a child forked by :func:`os.fork`: a test
+#: of it costs no system call.
+_PROCESS = [os.getpid()]
+os.register_at_fork(after_in_child=lambda: _PROCESS.__setitem__(0, os.getpid()))
+
 #: Whether the writer may be the compiled one (the tests switch it off to run the Python writer).
 _C_WRITER = True
 
@@ -134,8 +139,10 @@ class CSVStream:
         # float64/int64 columns are formatted in place; others are converted block by block
         self._direct = all(a.dtype in (np.float64, np.int64) for a in self._columns)
         writer_bytes = min(CHUNK_BYTES if chunk_bytes is None else int(chunk_bytes), WRITER_BLOCK_BYTES)
-        self._tail_blocks = _Blocks(self.names, chunk_bytes, self._n)
-        self._front_blocks = _Blocks(self.names, chunk_bytes, self._n)  # beside the tail's buffer
+        # the closing thread's formatters of the tail and of the writer's rest (each its own
+        # buffer), made when close() has rows to format
+        self._chunk_bytes = chunk_bytes
+        self._spare: list[_Blocks | None] = [None, None]
         self._ready, self._closed, self._pid = 0, False, os.getpid()
         self.stats: dict[str, Any] = {"rows": 0, "bytes": 0, "batches": 0, "writer_cpu_seconds": 0.0}
         lib = csvwrite._library()
@@ -193,14 +200,16 @@ class CSVStream:
             The stream is closed or aborted (its writer is gone), or this is a process
             forked from the one that opened it.
         """
-        self._check_owner()
-        if self._closed:
+        # called after every chunk of a run's steps: one cheap test (not os.getpid(), a system call)
+        if self._closed or self._pid != _PROCESS[0]:
+            self._check_owner()
             raise ValueError("the CSV stream is closed")
         rows = min(int(rows), self._n)
         if rows > self._ready:
             self._ready = rows
-            self._writer.ready(rows)
-        error = self._writer.error()
+            error = self._writer.ready(rows)
+        else:
+            error = self._writer.error()
         if error is not None:
             self._fail(error)
 
@@ -231,11 +240,11 @@ class CSVStream:
             mid = self._writer.split(rows)
             late: DivergenceError | None = None
             try:
-                tail = self._text(mid, rows, self._tail_blocks)
+                tail = self._text(mid, rows, 0)
             except DivergenceError as exc:  # an earlier row may be non-finite too: the first is named
                 late, tail = exc, []
             front_start = self._writer.stop()  # what it has not taken of its half: formatted here too
-            front = self._text(front_start, mid, self._front_blocks)
+            front = self._text(front_start, mid, 1)
             if late is not None:
                 raise late
         except BaseException as exc:
@@ -310,15 +319,20 @@ class CSVStream:
         if os.getpid() != self._pid:
             raise ValueError(f"the CSV stream was opened by process {self._pid} (this is a forked child)")
 
-    def _text(self, r0: int, r1: int, blocks: _Blocks) -> list[Any]:
-        """The text of rows ``r0:r1`` kept until written: the buffer itself if it is one block."""
+    def _text(self, r0: int, r1: int, spare: int) -> list[Any]:
+        """The text of rows ``r0:r1`` kept until written, by the closing thread's formatter
+        *spare* (0 the tail's, 1 the rest's): its buffer itself if it is one block."""
+        if r1 <= r0:
+            return []
+        blocks = self._spare[spare]
+        if blocks is None:
+            blocks = self._spare[spare] = _Blocks(self.names, self._chunk_bytes, self._n)
         if r1 - r0 <= blocks.per_block:
             return list(self._pieces(r0, r1, blocks))
         return [bytes(p) for p in self._pieces(r0, r1, blocks)]  # the buffer is reused: copies
 
-    def _pieces(self, r0: int, r1: int, blocks: _Blocks | None = None) -> Iterator[Any]:
+    def _pieces(self, r0: int, r1: int, blocks: _Blocks) -> Iterator[Any]:
         """The text of rows ``r0:r1`` (formatted in place, or converted first)."""
-        blocks = self._tail_blocks if blocks is None else blocks
         if r1 <= r0:
             return iter(())
         if self._direct:
@@ -336,7 +350,7 @@ class _CWriter:
         # and a stream dropped unclosed would be aborted only by a cyclic collection (its
         # temporary left meanwhile, its writer busy); the pointers stay valid: this keeps them
         self._names, self._columns, self._min_split = stream.names, stream._columns, _min_split(stream)
-        self._lib = lib
+        self._lib, self._ready_rows = lib, lib.dmeda_csv_stream_ready
         self._args = csvwrite.column_arguments(stream._columns)
         row_bytes = csvwrite.MAX_CELL * len(stream.names) + 1
         per_block = max(1, block_bytes // row_bytes)
@@ -357,13 +371,23 @@ class _CWriter:
         if not handle:
             raise MemoryError("the CSV writer thread could not be started (memory or threads)")
         self._h: int | None = handle
+        # ready (stored here, no call), the writer asleep, its error (either set: a call)
+        self._words: Any = (ctypes.c_long * 3).from_address(lib.dmeda_csv_stream_words(handle))
         self._error: BaseException | None = None
         self._taken: int | None = None
         self._final: list[int] | None = None
 
-    def ready(self, rows: int) -> None:
-        if self._lib.dmeda_csv_stream_ready(self._h, rows):  # the writer stopped on an error
+    def ready(self, rows: int) -> BaseException | None:
+        """Rows ``0 .. rows-1`` are final; what stopped the writer, if it stopped.
+
+        The writer spins on the word of ready rows: storing it is enough, unless it sleeps
+        (then it is woken) or has stopped (then its error is read).
+        """
+        words = self._words
+        words[0] = rows
+        if (words[1] or words[2]) and self._ready_rows(self._h, rows):
             self._read_error()
+        return self._error
 
     def split(self, rows: int) -> int:
         return int(self._lib.dmeda_csv_stream_split(self._h, rows, self._min_split))
@@ -418,6 +442,7 @@ class _CWriter:
     def release(self) -> None:
         if self._h is not None:
             self.error()  # kept: the facts go with the handle
+            self._words = None  # they go with the handle
             self._lib.dmeda_csv_stream_free(self._h)
             self._h = None
 
@@ -445,10 +470,11 @@ class _PythonWriter:
         # a busy machine; the writer needs no join (close/abort wait for its block only)
         _thread.start_new_thread(self._work, ())
 
-    def ready(self, rows: int) -> None:
+    def ready(self, rows: int) -> BaseException | None:
         with self._cond:
             self._ready = rows
             self._cond.notify_all()
+        return self._error
 
     def split(self, rows: int) -> int:
         """Leave the writer the first half of rows ``_taken:rows`` (all final); the middle row."""

@@ -101,6 +101,7 @@ def _library() -> Any:
             vp,
         ),
         "dmeda_csv_stream_ready": ([vp, lg], lg),
+        "dmeda_csv_stream_words": ([vp], vp),
         "dmeda_csv_stream_split": ([vp, lg, lg], lg),
         "dmeda_csv_stream_stop": ([vp, ctypes.c_int], lg),
         "dmeda_csv_stream_facts": ([vp, ctypes.POINTER(lg)], None),
@@ -280,13 +281,14 @@ def column_arguments(arrays: list[np.ndarray]) -> tuple[int, int, int, np.ndarra
         of their kinds (0 float, 1 integer), pointer-sized integers each, and the array that
         holds them (to be kept while the addresses are used).
     """
-    m = len(arrays)
-    table = np.zeros((3, max(1, m)), dtype=np.intp)  # one array: three ctypes arrays cost ~20 us
-    table[0, :m] = [a.ctypes.data for a in arrays]
-    table[1, :m] = [a.strides[0] for a in arrays]
-    table[2, :m] = [a.dtype.kind != "f" for a in arrays]
-    base, row = table.ctypes.data, table.strides[0]
-    return base, base + row, base + 2 * row, table
+    m = max(1, len(arrays))
+    # one array from one list (three ctypes arrays cost ~20 us; numpy's .ctypes is Python code)
+    values = [a.__array_interface__["data"][0] for a in arrays] or [0]
+    values += [a.strides[0] for a in arrays] or [0]
+    values += [a.dtype.kind != "f" for a in arrays] or [0]
+    table = np.array(values, dtype=np.intp)
+    base, size = table.__array_interface__["data"][0], table.itemsize
+    return base, base + m * size, base + 2 * m * size, table
 
 
 def _python_rows(names: list[str], arrays: list[np.ndarray], r0: int, r1: int, row0: int = 0) -> str:

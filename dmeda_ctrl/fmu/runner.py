@@ -122,10 +122,19 @@ def _open_stream(csv: str | os.PathLike[str], plan: RunPlan, recs: list[Any]) ->
     columns = {"time": plan.grid, **flat_columns(outputs.items())}
     sources = [plan.grid, *by_key.values()]
     sources += [b.table for b in plan.blocks if isinstance(b, SignalBlock)]
-    # a copy is freshly allocated: it cannot overlap a source, so the rows filled later are seen
-    if not all(any(np.may_share_memory(c, src) for src in sources) for c in columns.values()):
+    # a column whose memory is a source's (a view of it, or the source) shows the rows filled
+    # later; a copy is freshly allocated, a memory of its own
+    owners = {id(_owner(src)) for src in sources}
+    if not all(id(_owner(c)) in owners for c in columns.values()):
         return None
     return CSVStream(csv, columns)
+
+
+def _owner(a: np.ndarray) -> Any:
+    """The object that owns *a*'s memory (numpy keeps a view's base the owner itself)."""
+    while isinstance(a.base, np.ndarray):
+        a = a.base
+    return a if a.base is None else a.base
 
 
 def _finish_csv(

@@ -4,9 +4,10 @@ A temporary carries the PID of the process that made it: ``.NAME.dmeda-tmp-PID-X
 (a file or folder being written; NAME cut to its first 120 characters, so that a target
 named up to the file system's limit stays writable), ``.NAME.dmeda-old-PID`` (the previous ``NAME`` while it is
 being replaced), ``dmeda_fmu_PID_*`` (an FMU extraction folder in the temporary directory).
-Entries of the current user whose process no longer runs are cleaned by the next write
-beside them (or by the next ``dmeda`` run, for the FMU folders).  Errors while writing name
-the user's path, never the temporary.
+Entries of the current user whose process no longer runs are cleaned by a process's first
+write beside them (a process tidies a folder once, not at each of its writes: listing the
+folder every time costs more than the write of a small file), or by the next ``dmeda`` run,
+for the FMU folders.  Errors while writing name the user's path, never the temporary.
 """
 
 from __future__ import annotations
@@ -30,6 +31,11 @@ FMU_TEMP_PREFIX = "dmeda_fmu_"
 
 _PathLike = str | os.PathLike[str]
 
+
+#: Folders this process has tidied before writing there (:func:`_prepare_beside`), and the most
+#: it remembers (then it forgets them all: a folder is listed again, no harm).
+_TIDIED: set[str] = set()
+_TIDIED_MAX = 4096
 
 _STALE = re.compile(r"^\.(?P<name>.+)\.dmeda-(?:(?P<tmp>tmp)-(?P<tpid>\d+)-.*|old-(?P<opid>\d+))$")
 _FMU_STALE = re.compile(rf"^{FMU_TEMP_PREFIX}(?P<pid>\d+)_")
@@ -221,7 +227,7 @@ def _errors_name_target(tmp: Path, target: Path) -> Iterator[None]:
 
 def _make_parents(folder: Path) -> list[Path]:
     """Create *folder* and its missing ancestors; return those created, deepest first."""
-    if folder.is_dir():  # the usual case: one stat, not one per ancestor and a failing mkdir
+    if os.path.isdir(folder):  # the usual case: one stat, not one per ancestor and a failing mkdir
         return []
     missing = [p for p in [folder, *folder.parents] if not os.path.lexists(p)]
     folder.mkdir(parents=True, exist_ok=True)
@@ -238,12 +244,22 @@ def _remove_created(folders: Iterable[Path]) -> None:
 
 
 def _prepare_beside(target: Path, created: list[Path] | None) -> None:
-    """Make *target*'s folder (those made appended to *created*); clean what killed runs left there."""
+    """Make *target*'s folder (those made appended to *created*); clean what killed runs left
+    there, the first time this process writes in that folder (what runs killed since leave,
+    the next process cleans)."""
+    folder = target.parent
     try:
-        made = _make_parents(target.parent)
+        made = _make_parents(folder)
         if created is not None:
             created.extend(made)
-        clean_stale_temporaries(target.parent)
+        key = os.fspath(folder)
+        if not os.path.isabs(key):  # the same name is another folder after a chdir
+            key = os.path.join(os.getcwd(), key)
+        if made or key not in _TIDIED:
+            clean_stale_temporaries(folder)
+            if len(_TIDIED) >= _TIDIED_MAX:
+                _TIDIED.clear()
+            _TIDIED.add(key)
     except OSError as exc:
         raise _write_error(exc, target) from exc
 

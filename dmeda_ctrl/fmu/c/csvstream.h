@@ -22,6 +22,7 @@
 
 #include <fcntl.h>
 #include <sched.h>
+#include <stddef.h>
 #include <sys/stat.h>
 #include <sys/types.h>
 
@@ -43,14 +44,24 @@ typedef struct {
     pid_t pid; /* the process that opened it (a forked child does not wait for its writer) */
     pthread_mutex_t mu;
     pthread_cond_t cv; /* both the writer and the closing thread wait on it */
+    /* The producer's words, in this order (dmeda_csv_stream_words): ready, stored by the producer
+       with no call and no lock (spun on by the writer with atomic loads); writer_sleeps and err,
+       read by it the same way (either set: it calls dmeda_csv_stream_ready, which wakes the
+       writer or reports the error).  A wake-up the writer misses that way (it began to sleep
+       as ready was stored) comes with the next call: the producer's next rows, or the close. */
+    long ready, writer_sleeps;
+    long err; /* 0, an errno, -1 non-finite (row*ncols+col in bad), -2 memory */
     /* shared with the spinning side: written with atomic stores (under mu), spun on with atomic loads */
-    long ready, limit;
+    long limit;
     int stop, finish, done, aborted; /* finish: take what is left up to the limit, then end;
                                         done: the writer left; aborted: stopped "now" */
     long taken;              /* the writer's (read by the others under mu) */
-    int writer_sleeps, closer_sleeps;
-    long err, bad, bytes, batches, cpu_ns; /* err: 0, an errno, -1 non-finite (row*ncols+col in bad), -2 memory */
+    int closer_sleeps;
+    long bad, bytes, batches, cpu_ns;
 } csv_stream;
+
+_Static_assert(offsetof(csv_stream, err) == offsetof(csv_stream, ready) + 2 * sizeof(long),
+               "the producer's words are three longs in a row");
 
 struct csv_worker {
     pthread_mutex_t mu;
@@ -142,9 +153,14 @@ static void wait_for_rows(csv_stream *s) {
         int due = spin_for_rows(s, now_ns() + SPIN_ROWS_NS);
         pthread_mutex_lock(&s->mu);
         if (due || s->stop || s->finish || block_due(s->ready, s->limit, s->taken, s->block_rows)) continue;
-        s->writer_sleeps = 1;
+        STORE(s->writer_sleeps, 1);
+        __atomic_thread_fence(__ATOMIC_SEQ_CST); /* the store seen before ready is read again */
+        if (block_due(LOAD(s->ready), s->limit, s->taken, s->block_rows)) { /* stored meanwhile */
+            STORE(s->writer_sleeps, 0);
+            continue;
+        }
         pthread_cond_wait(&s->cv, &s->mu);
-        s->writer_sleeps = 0;
+        STORE(s->writer_sleeps, 0);
     }
 }
 
@@ -344,17 +360,22 @@ void *dmeda_csv_stream_open(int ncols, const char *const *cols, const intptr_t *
     return s;
 }
 
-/* Rows 0 .. rows - 1 are final.  Returns the error state (0: none). */
+/* Rows 0 .. rows - 1 are final (the producer may have stored it already: see the words).
+   Returns the error state (0: none). */
 long dmeda_csv_stream_ready(void *h, long rows) {
     csv_stream *s = h;
     pthread_mutex_lock(&s->mu);
-    if (rows > s->ready) {
-        STORE(s->ready, rows);
-        if (s->writer_sleeps && block_due(s->ready, s->limit, s->taken, s->block_rows)) pthread_cond_signal(&s->cv);
-    }
+    if (rows > s->ready) STORE(s->ready, rows);
+    if (s->writer_sleeps && block_due(s->ready, s->limit, s->taken, s->block_rows)) pthread_cond_signal(&s->cv);
     long err = s->err;
     pthread_mutex_unlock(&s->mu);
     return err;
+}
+
+/* The producer's three words (ready, writer_sleeps, err: see csv_stream), valid until the free. */
+long *dmeda_csv_stream_words(void *h) {
+    csv_stream *s = h;
+    return &s->ready;
 }
 
 /* Rows 0 .. rows - 1 are final: leave the writer the first half of those it has not taken, or
