@@ -298,7 +298,9 @@ def test_a_process_tidies_a_folder_at_its_first_write_there_and_the_next_process
     (tmp_path / "sub" / stale.name).write_text("half")
     atomic_write_text(tmp_path / "sub" / "x.csv", "ok")
     assert _names(tmp_path / "sub") == ["x.csv"]
-    code = f"from dmeda_ctrl.io import atomic_write_text; atomic_write_text({str(tmp_path / 'x.csv')!r}, 'new')"
+    code = (
+        f"from dmeda_ctrl.io import atomic_write_text; atomic_write_text({str(tmp_path / 'x.csv')!r}, 'new')"
+    )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
     assert _names(tmp_path) == ["sub", "x.csv"] and (tmp_path / "x.csv").read_text() == "new"
 
