@@ -396,6 +396,10 @@ def test_a_stream_dropped_unclosed_stops_its_writer_and_leaves_nothing(tmp_path,
     stream.rows_ready(3000)
     del stream
     gc.collect()
+    # a Python writer formatting a block holds the stream until the block is done: it aborts then
+    deadline = time.monotonic() + 30
+    while list(tmp_path.iterdir()) and time.monotonic() < deadline:
+        time.sleep(1e-3)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -616,6 +620,11 @@ def test_a_stream_dropped_unclosed_is_aborted_at_once_not_at_a_cyclic_collection
     gc.disable()
     try:
         del stream
+        # at once, or (a Python writer formatting a block holds the stream) when that block is
+        # done: never only at a cyclic collection, which is off
+        deadline = time.monotonic() + 30
+        while list(tmp_path.iterdir()) and time.monotonic() < deadline:
+            time.sleep(1e-3)
         assert list(tmp_path.iterdir()) == []
     finally:
         gc.enable()

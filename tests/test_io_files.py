@@ -407,8 +407,8 @@ def test_open_temporary_empties_a_temporary_that_holds_an_earlier_write(tmp_path
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
 def test_a_child_forked_inside_atomic_path_that_drops_the_block_leaves_the_temporary(tmp_path):
-    """The child's copy of the open block is collected there (its generator closed): the
-    parent's temporary stays, and the parent's block still renames it into place."""
+    """The child's copy of the open block is collected there: the parent's temporary stays,
+    and the parent's block still renames it into place."""
     import gc
 
     block = atomic_path(tmp_path / "out.txt")
@@ -423,6 +423,25 @@ def test_a_child_forked_inside_atomic_path_that_drops_the_block_leaves_the_tempo
     assert os.waitstatus_to_exitcode(status) == 0 and tmp.exists()
     block.__exit__(None, None, None)
     assert (tmp_path / "out.txt").read_text() == "parent"
+
+
+def test_an_entered_atomic_path_dropped_unexited_removes_its_temporary_and_the_folders_it_made(tmp_path):
+    """Entered by hand (as a stream keeps it open) and dropped with no exit: nothing is left;
+    exited, the block is not undone again when it is dropped."""
+    import gc
+
+    block = atomic_path(tmp_path / "made" / "out.txt")
+    tmp = block.__enter__()
+    tmp.write_text("half")
+    del block
+    gc.collect()
+    assert _names(tmp_path) == []
+    block = atomic_path(tmp_path / "kept.txt")
+    block.__enter__().write_text("whole")
+    block.__exit__(None, None, None)
+    del block
+    gc.collect()
+    assert (tmp_path / "kept.txt").read_text() == "whole"
 
 
 def test_atomic_path_without_create_removes_only_a_temporary_the_block_created(tmp_path):

@@ -54,6 +54,12 @@ _MIN_SPLIT_CELLS = 16384
 _PROCESS = [os.getpid()]
 os.register_at_fork(after_in_child=lambda: _PROCESS.__setitem__(0, os.getpid()))
 
+#: The compiled writer's three words at the start of its table (``c/csvstream.h``).
+_WORDS = ctypes.c_long * 3
+
+#: The facts of a stopped compiled writer (``dmeda_csv_stream_facts``) and the rows it took.
+_CLOSE_FACTS = ctypes.c_long * 7
+
 #: Whether the writer may be the compiled one (the tests switch it off to run the Python writer).
 _C_WRITER = True
 
@@ -351,28 +357,19 @@ class _CWriter:
         # temporary left meanwhile, its writer busy); the pointers stay valid: this keeps them
         self._names, self._columns, self._min_split = stream.names, stream._columns, _min_split(stream)
         self._lib, self._ready_rows = lib, lib.dmeda_csv_stream_ready
-        self._args = csvwrite.column_arguments(stream._columns)
-        row_bytes = csvwrite.MAX_CELL * len(stream.names) + 1
-        per_block = max(1, block_bytes // row_bytes)
         path, create, header = file
         self._path, name = os.fspath(path), os.fsencode(path)
         if b"\0" in name:  # C would open the name cut at the NUL: another file (as os.open refuses it)
             raise ValueError("embedded null byte")
-        handle = lib.dmeda_csv_stream_open(
-            len(stream.names),
-            *self._args[:3],
-            stream._n,
-            name,
-            int(create),
-            header,
-            len(header),
-            per_block,
-        )
+        per_block = max(1, block_bytes // (csvwrite.MAX_CELL * len(stream.names) + 1))
+        lead = (len(stream.names), stream._n, int(create), per_block)
+        desc, self._desc = csvwrite.column_table(stream._columns, lead)  # kept: C reads the pointers
+        handle = lib.dmeda_csv_stream_open(desc, name, header, len(header))
         if not handle:
             raise MemoryError("the CSV writer thread could not be started (memory or threads)")
         self._h: int | None = handle
-        # ready (stored here, no call), the writer asleep, its error (either set: a call)
-        self._words: Any = (ctypes.c_long * 3).from_address(lib.dmeda_csv_stream_words(handle))
+        # at the handle: ready (stored here, no call), the writer asleep, its error (either set: a call)
+        self._words: Any = _WORDS.from_address(handle)
         self._error: BaseException | None = None
         self._taken: int | None = None
         self._final: list[int] | None = None
@@ -390,7 +387,13 @@ class _CWriter:
         return self._error
 
     def split(self, rows: int) -> int:
-        return int(self._lib.dmeda_csv_stream_split(self._h, rows, self._min_split))
+        """Leave the writer the first half of what it has not taken (all, if little is left:
+        then it is also stopped here, and its facts read, in the same call)."""
+        out = _CLOSE_FACTS()
+        mid = int(self._lib.dmeda_csv_stream_close(self._h, rows, self._min_split, out))
+        if mid == rows:
+            self._taken, self._final = int(out[6]), list(out[:6])
+        return mid
 
     def stop(self, now: bool = False) -> int:
         if self._h is not None and self._taken is None:

@@ -96,12 +96,9 @@ def _library() -> Any:
     vp, lg = ctypes.c_void_p, ctypes.c_long
     signatures = {  # name: (argument types, result type)
         "dmeda_csv_rows": ([ctypes.c_int, lg, lg, vp, vp, vp, vp, ctypes.POINTER(lg)], lg),
-        "dmeda_csv_stream_open": (
-            [ctypes.c_int, vp, vp, vp, lg, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, lg, lg],
-            vp,
-        ),
+        "dmeda_csv_stream_open": ([vp, ctypes.c_char_p, ctypes.c_char_p, lg], vp),
+        "dmeda_csv_stream_close": ([vp, lg, lg, ctypes.POINTER(lg)], lg),
         "dmeda_csv_stream_ready": ([vp, lg], lg),
-        "dmeda_csv_stream_words": ([vp], vp),
         "dmeda_csv_stream_split": ([vp, lg, lg], lg),
         "dmeda_csv_stream_stop": ([vp, ctypes.c_int], lg),
         "dmeda_csv_stream_facts": ([vp, ctypes.POINTER(lg)], None),
@@ -281,14 +278,20 @@ def column_arguments(arrays: list[np.ndarray]) -> tuple[int, int, int, np.ndarra
         of their kinds (0 float, 1 integer), pointer-sized integers each, and the array that
         holds them (to be kept while the addresses are used).
     """
-    m = max(1, len(arrays))
-    # one array from one list (three ctypes arrays cost ~20 us; numpy's .ctypes is Python code)
-    values = [a.__array_interface__["data"][0] for a in arrays] or [0]
+    base, table = column_table(arrays)
+    m, size = max(1, len(arrays)), table.itemsize
+    return base, base + m * size, base + 2 * m * size, table
+
+
+def column_table(arrays: list[np.ndarray], lead: tuple[int, ...] = ()) -> tuple[int, np.ndarray]:
+    """*lead*, then the columns' pointers, strides and kinds (as :func:`column_arguments`), in
+    one array of pointer-sized integers: its address and the array (kept while it is used)."""
+    values = list(lead)
+    values += [a.__array_interface__["data"][0] for a in arrays] or [0]  # numpy's .ctypes: Python code
     values += [a.strides[0] for a in arrays] or [0]
     values += [a.dtype.kind != "f" for a in arrays] or [0]
     table = np.array(values, dtype=np.intp)
-    base, size = table.__array_interface__["data"][0], table.itemsize
-    return base, base + m * size, base + 2 * m * size, table
+    return table.__array_interface__["data"][0], table
 
 
 def _python_rows(names: list[str], arrays: list[np.ndarray], r0: int, r1: int, row0: int = 0) -> str:
@@ -313,7 +316,9 @@ def _python_rows(names: list[str], arrays: list[np.ndarray], r0: int, r1: int, r
 
 
 def _quoted_name(name: str) -> str:
-    return '"' + name.replace('"', '""') + '"' if any(c in name for c in ',"\n\r') else name
+    if "," in name or '"' in name or "\n" in name or "\r" in name:  # a test each: no generator
+        return '"' + name.replace('"', '""') + '"'
+    return name
 
 
 def _cell(v: Any) -> str:

@@ -26,6 +26,7 @@ from .temporaries import (
     _old_name,
     _remove_created,
     _replace,
+    _write_error,
 )
 
 __all__ = [
@@ -305,13 +306,15 @@ def is_staged(path: _PathLike, suffix: str | None = None) -> bool:
     return txn.declares(target) and suffix in (None, target.suffix)
 
 
-@contextlib.contextmanager
-def atomic_path(path: _PathLike, suffix: str | None = None, create: bool = True) -> Iterator[Path]:
+def atomic_path(
+    path: _PathLike, suffix: str | None = None, create: bool = True
+) -> contextlib.AbstractContextManager[Path]:
     """Yield a temporary path beside *path*; rename it onto *path* if the block succeeds.
 
-    The temporary is removed when the block raises (not by a process forked inside the block:
-    the temporary is its parent's).  If *path* is an output of the active :class:`OutputFiles`
-    transaction, the write is staged and committed with the others.
+    The temporary is removed when the block raises, or when the entered block is dropped
+    unexited (not by a process forked inside the block: the temporary is its parent's).  If
+    *path* is an output of the active :class:`OutputFiles` transaction, the write is staged
+    and committed with the others.
 
     Parameters
     ----------
@@ -326,37 +329,65 @@ def atomic_path(path: _PathLike, suffix: str | None = None, create: bool = True)
         :class:`FileExistsError` of that creation (naming the temporary) leaves the file of
         that name alone: it is not the toolbox's.
 
-    Yields
-    ------
-    Path
-        The temporary file to write.
+    Returns
+    -------
+    context manager
+        Its block gets the temporary file to write (a :class:`~pathlib.Path`).
     """
-    target = Path(path)
-    txn = _TRANSACTION.get()
-    if txn is not None and is_staged(target, suffix):
-        with txn.stage(target) as staged:
-            yield staged
-        return
-    created: list[Path] = []
-    tmp = (_new_temp_file if create else _new_temp_name)(target, suffix, created)
-    owner = os.getpid()
-    done = another = False
-    try:
-        with _errors_name_target(tmp, target):
-            try:
-                yield tmp
-            except FileExistsError as exc:
+    return _AtomicPath(path, suffix, create)
+
+
+class _AtomicPath:
+    """The block of :func:`atomic_path`: a class, not a generator, for it is entered at every
+    write (a generator's frame and contextlib's wrapper cost more than writing a small file)."""
+
+    def __init__(self, path: _PathLike, suffix: str | None, create: bool) -> None:
+        self._target, self._suffix, self._create = Path(path), suffix, create
+        self._staged: contextlib.AbstractContextManager[Path] | None = None
+        self._tmp, self._created, self._owner = self._target, list[Path](), -1
+        self._open = False  # entered, not exited, not staged: the temporary is this block's
+
+    def __enter__(self) -> Path:
+        txn = _TRANSACTION.get()
+        if txn is not None and is_staged(self._target, self._suffix):
+            self._staged = txn.stage(self._target)
+            return self._staged.__enter__()
+        make = _new_temp_file if self._create else _new_temp_name
+        self._tmp = make(self._target, self._suffix, self._created)
+        self._owner, self._open = os.getpid(), True
+        return self._tmp
+
+    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None, tb: Any) -> bool:
+        if self._staged is not None:
+            return bool(self._staged.__exit__(kind, exc, tb))
+        self._open, done, another = False, False, False
+        try:
+            if exc is None:
+                _replace(self._tmp, self._target, chmod=self._create)  # else the block made it 0o666
+                done = True
+            elif isinstance(exc, OSError) and _names_temp(exc, [self._tmp]):
                 # the block's exclusive creation of the temporary failed: what has its name is not ours
-                another = not create and _names_temp(exc, [tmp])
-                raise
-        _replace(tmp, target, chmod=create)  # the block created it with a new file's mode
-        done = True
-    finally:
-        # a forked child that drops the block (its copy collected) leaves the parent's file alone
-        if not done and os.getpid() == owner:
-            if not another and os.path.lexists(tmp):
-                tmp.unlink()
-            _remove_created(created)
+                another = isinstance(exc, FileExistsError) and not self._create
+                raise _write_error(exc, self._target) from exc
+        finally:
+            if not done:
+                self._discard(keep=another)
+        return False
+
+    def __del__(self) -> None:
+        if getattr(self, "_open", False):  # entered and dropped unexited
+            self._open = False
+            with contextlib.suppress(OSError):
+                self._discard(keep=False)
+
+    def _discard(self, keep: bool) -> None:
+        """Remove the temporary (unless *keep*) and the folders made for it; in a forked child
+        that drops the block (its copy collected), nothing: the file is the parent's."""
+        if os.getpid() != self._owner:
+            return
+        if not keep and os.path.lexists(self._tmp):
+            self._tmp.unlink()
+        _remove_created(self._created)
 
 
 def open_temporary_fd(tmp: _PathLike) -> int:

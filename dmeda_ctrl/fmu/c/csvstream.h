@@ -27,13 +27,28 @@
 #include <sys/types.h>
 
 #define MAX_PARKED 4
+#define CACHE_LINE 128 /* two 64-byte lines: x86's adjacent-line prefetcher fetches pairs */
 #define SPIN_ROWS_NS 500000L /* a writer waiting for rows: spins this long, then sleeps */
 #define SPIN_DONE_NS 2000000L /* the closing thread waiting for the last block (0.1 ms or so) */
 
 typedef struct csv_worker csv_worker;
 
 typedef struct {
-    int ncols;
+    /* The producer's words, first and in this order (at the handle's address): ready, stored
+       by the producer with no call and no lock (spun on by the writer with atomic loads);
+       writer_sleeps and err, read by it the same way (either set: it calls
+       dmeda_csv_stream_ready, which wakes the writer or reports the error).  A wake-up the
+       writer misses that way (it began to sleep as ready was stored) comes with the next call:
+       the producer's next rows, or the close. */
+    _Alignas(CACHE_LINE) long ready;
+    long writer_sleeps;
+    long err; /* 0, an errno, -1 non-finite (row*ncols+col in bad), -2 memory */
+    /* the rest on lines of their own: the writer's stores there (its rows taken, the lock)
+       do not take from the producer the line it reads after every chunk of steps, and the
+       table (allocated aligned) shares no line with whatever the heap puts beside it, which
+       the stepping loop might write while the writer spins (a cost that changed from one
+       process to the next with the heap's layout) */
+    _Alignas(CACHE_LINE) int ncols;
     const char **cols;
     intptr_t *strides;
     intptr_t *kinds;
@@ -44,13 +59,6 @@ typedef struct {
     pid_t pid; /* the process that opened it (a forked child does not wait for its writer) */
     pthread_mutex_t mu;
     pthread_cond_t cv; /* both the writer and the closing thread wait on it */
-    /* The producer's words, in this order (dmeda_csv_stream_words): ready, stored by the producer
-       with no call and no lock (spun on by the writer with atomic loads); writer_sleeps and err,
-       read by it the same way (either set: it calls dmeda_csv_stream_ready, which wakes the
-       writer or reports the error).  A wake-up the writer misses that way (it began to sleep
-       as ready was stored) comes with the next call: the producer's next rows, or the close. */
-    long ready, writer_sleeps;
-    long err; /* 0, an errno, -1 non-finite (row*ncols+col in bad), -2 memory */
     /* shared with the spinning side: written with atomic stores (under mu), spun on with atomic loads */
     long limit;
     int stop, finish, done, aborted; /* finish: take what is left up to the limit, then end;
@@ -60,8 +68,9 @@ typedef struct {
     long bad, bytes, batches, cpu_ns;
 } csv_stream;
 
-_Static_assert(offsetof(csv_stream, err) == offsetof(csv_stream, ready) + 2 * sizeof(long),
-               "the producer's words are three longs in a row");
+_Static_assert(offsetof(csv_stream, ready) == 0 && offsetof(csv_stream, err) == 2 * sizeof(long),
+               "the producer's words are the first three longs, at the handle's address");
+_Static_assert(sizeof(csv_stream) % CACHE_LINE == 0, "the table takes whole lines");
 
 struct csv_worker {
     pthread_mutex_t mu;
@@ -320,12 +329,17 @@ static void stream_free(csv_stream *s) {
 }
 
 /* The table of file path (create: a new file, else an existing one), header and columns; NULL
-   when memory or a thread cannot be had. */
-void *dmeda_csv_stream_open(int ncols, const char *const *cols, const intptr_t *strides, const intptr_t *kinds,
-                            long nrows, const char *path, int create, const char *header, long header_len,
-                            long block_rows) {
-    csv_stream *s = calloc(1, sizeof(csv_stream));
-    if (!s) return NULL;
+   when memory or a thread cannot be had.  desc: ncols, nrows, create, block_rows, then the
+   columns' ncols pointers, ncols byte strides and ncols kinds (one array: one argument). */
+void *dmeda_csv_stream_open(const intptr_t *desc, const char *path, const char *header, long header_len) {
+    int ncols = (int)desc[0], create = (int)desc[2];
+    long nrows = (long)desc[1], block_rows = (long)desc[3];
+    size_t m = (size_t)(ncols > 0 ? ncols : 1); /* each part holds one entry at least */
+    const char *const *cols = (const char *const *)(desc + 4);
+    const intptr_t *strides = desc + 4 + m, *kinds = desc + 4 + 2 * m;
+    csv_stream *s = NULL;
+    if (posix_memalign((void **)&s, CACHE_LINE, sizeof(csv_stream)) != 0) return NULL;
+    memset(s, 0, sizeof(csv_stream));
     size_t n = (size_t)(ncols > 0 ? ncols : 1);
     s->cols = malloc(n * sizeof(char *));
     s->strides = malloc(n * sizeof(intptr_t));
@@ -370,12 +384,6 @@ long dmeda_csv_stream_ready(void *h, long rows) {
     long err = s->err;
     pthread_mutex_unlock(&s->mu);
     return err;
-}
-
-/* The producer's three words (ready, writer_sleeps, err: see csv_stream), valid until the free. */
-long *dmeda_csv_stream_words(void *h) {
-    csv_stream *s = h;
-    return &s->ready;
 }
 
 /* Rows 0 .. rows - 1 are final: leave the writer the first half of those it has not taken, or
@@ -430,6 +438,18 @@ void dmeda_csv_stream_facts(void *h, long *out) {
     out[4] = s->cpu_ns;
     out[5] = s->fd;
     pthread_mutex_unlock(&s->mu);
+}
+
+/* The end of the table after rows rows: as dmeda_csv_stream_split; if that leaves the writer all
+   that is left, also as dmeda_csv_stream_stop (not now) and dmeda_csv_stream_facts, the rows
+   taken in out[6] (one call, where the caller has nothing to format).  Returns the split. */
+long dmeda_csv_stream_close(void *h, long rows, long min_split, long *out) {
+    long mid = dmeda_csv_stream_split(h, rows, min_split);
+    if (mid == rows) {
+        out[6] = dmeda_csv_stream_stop(h, 0);
+        dmeda_csv_stream_facts(h, out);
+    }
+    return mid;
 }
 
 /* Stop (if not stopped) and release; the caller closes the file (its descriptor: out[5] of the
