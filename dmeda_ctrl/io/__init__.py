@@ -24,10 +24,11 @@ Output folders
     ``force``.  The folder is built in a temporary sibling and renamed as a whole.
 
 Leftovers of killed runs
-    Temporaries carry the PID of the process that made them.  Before writing beside a
-    target, :func:`clean_stale_temporaries` removes the ``.NAME.dmeda-tmp-PID-*`` entries of
-    processes that no longer run and puts back (or removes) their ``.NAME.dmeda-old-PID``
-    backups; :func:`clean_stale_fmu_folders` does the same for the ``dmeda_fmu_PID_*`` FMU
+    Temporaries carry the PID of the process that made them.  Before a process first writes
+    in a folder, :func:`clean_stale_temporaries` removes there the ``.NAME.dmeda-tmp-PID-*``
+    entries of processes that no longer run and puts back (or removes) their
+    ``.NAME.dmeda-old-PID`` backups (once per process and folder: listing the folder at every
+    write would cost more than writing a small file); :func:`clean_stale_fmu_folders` does the same for the ``dmeda_fmu_PID_*`` FMU
     extraction folders in the temporary directory.
 
 JSON
