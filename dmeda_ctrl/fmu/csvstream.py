@@ -54,6 +54,10 @@ _MIN_SPLIT_CELLS = 16384
 _PROCESS = [os.getpid()]
 os.register_at_fork(after_in_child=lambda: _PROCESS.__setitem__(0, os.getpid()))
 
+#: The dtypes formatted in place (dtype objects: an array's is the same object, found by
+#: identity; a scalar type would be converted at every comparison).
+_DIRECT = (np.dtype(np.float64), np.dtype(np.int64))
+
 #: The compiled writer's three words at the start of its table (``c/csvstream.h``).
 _WORDS = ctypes.c_long * 3
 
@@ -143,7 +147,7 @@ class CSVStream:
         if any(a.size != self._n for a in self._columns):
             raise ValueError(f"CSV columns differ in length: {sorted({a.size for a in self._columns})}")
         # float64/int64 columns are formatted in place; others are converted block by block
-        self._direct = all(a.dtype in (np.float64, np.int64) for a in self._columns)
+        self._direct = all(a.dtype in _DIRECT for a in self._columns)
         writer_bytes = min(CHUNK_BYTES if chunk_bytes is None else int(chunk_bytes), WRITER_BLOCK_BYTES)
         # the closing thread's formatters of the tail and of the writer's rest (each its own
         # buffer), made when close() has rows to format
