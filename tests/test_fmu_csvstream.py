@@ -679,3 +679,26 @@ def test_a_compiled_writer_gone_to_sleep_is_woken_by_the_next_rows_not_only_by_t
     finally:
         stream.close(len(full["time"]))
     assert (tmp_path / "run.csv").read_bytes() == expected
+
+
+def test_rows_fewer_than_a_block_that_wait_are_written_before_the_close(tmp_path):
+    """A writer takes whole blocks while rows keep coming; rows that wait (the producer has
+    paused, or ended its run and builds its result) are written as they are, not left for
+    close() to wait for."""
+    full = _numeric(5000, seed=13)
+    stream = csvstream.CSVStream(tmp_path / "run.csv", full)  # one block holds them all
+    try:
+        assert isinstance(stream._writer, csvstream._CWriter)
+        stream.rows_ready(40)
+        expected = len(csvwrite.csv_bytes({k: v[:40] for k, v in full.items()}))
+        deadline = time.monotonic() + 5.0
+
+        def size() -> int:  # the writer creates the temporary on its thread
+            return os.path.getsize(stream._tmp) if os.path.exists(stream._tmp) else 0
+
+        while size() < expected and time.monotonic() < deadline:
+            time.sleep(1e-3)
+        assert size() == expected  # the 40 rows, with the stream open
+    finally:
+        stream.close(5000)
+    assert (tmp_path / "run.csv").read_bytes() == csvwrite.csv_bytes(full)

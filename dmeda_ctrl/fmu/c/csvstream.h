@@ -2,7 +2,8 @@
  *
  * dmeda_csv_stream_open hands a table to a writer thread that opens its file (a new one, or an
  * existing one it empties) and writes the header there, off the caller's path, then formats the
- * rows said ready (dmeda_csv_stream_ready), a block of at most block_rows at a time, and
+ * rows said ready (dmeda_csv_stream_ready), a block of at most block_rows at a time (a whole
+ * one, unless fewer rows have waited TAKE_REST_NS: a producer that pauses or has ended), and
  * appends them, never taking rows beyond the limit dmeda_csv_stream_split sets.  It needs
  * no Python and no GIL, so the stepping loop is never kept waiting by it.  A non-finite value
  * or a failed write stops it before anything of that block is written; the state says which
@@ -30,6 +31,7 @@
 #define CACHE_LINE 128 /* two 64-byte lines: x86's adjacent-line prefetcher fetches pairs */
 #define SPIN_ROWS_NS 500000L /* a writer waiting for rows: spins this long, then sleeps */
 #define SPIN_DONE_NS 2000000L /* the closing thread waiting for the last block (0.1 ms or so) */
+#define TAKE_REST_NS 50000L   /* a writer with fewer rows than a block waits this long for more */
 
 typedef struct csv_worker csv_worker;
 
@@ -146,21 +148,28 @@ static int spin_round(unsigned n, long until) {
     return 1;
 }
 
-/* Spin until the writer has something to do (1) or *until* has passed (0). */
+/* Spin until the writer has something to do: a whole block, the stop or the finish (1), or
+   rows fewer than a block with TAKE_REST_NS spent waiting (2: the producer has paused or
+   ended, and they are taken as they are rather than left for the close); 0 once *until* has
+   passed. */
 static int spin_for_rows(csv_stream *s, long until) {
+    long rest_at = now_ns() + TAKE_REST_NS;
     for (unsigned n = 1;; n++) {
-        if (LOAD(s->stop) || LOAD(s->finish) || block_due(LOAD(s->ready), LOAD(s->limit), s->taken, s->block_rows))
-            return 1;
+        long ready = LOAD(s->ready), limit = LOAD(s->limit);
+        if (LOAD(s->stop) || LOAD(s->finish) || block_due(ready, limit, s->taken, s->block_rows)) return 1;
+        if (n % 64 == 0 && (ready < limit ? ready : limit) > s->taken && now_ns() > rest_at) return 2;
         if (!spin_round(n, until)) return 0;
     }
 }
 
-/* With s->mu held: wait until there is a block to take, or the stop or the finish. */
+/* With s->mu held: wait until there is a block to take (or rows that waited: see
+   spin_for_rows), or the stop or the finish. */
 static void wait_for_rows(csv_stream *s) {
     while (!s->stop && !s->finish && !block_due(s->ready, s->limit, s->taken, s->block_rows)) {
         pthread_mutex_unlock(&s->mu);
         int due = spin_for_rows(s, now_ns() + SPIN_ROWS_NS);
         pthread_mutex_lock(&s->mu);
+        if (due == 2) return; /* fewer rows than a block, waiting: taken as they are */
         if (due || s->stop || s->finish || block_due(s->ready, s->limit, s->taken, s->block_rows)) continue;
         STORE(s->writer_sleeps, 1);
         __atomic_thread_fence(__ATOMIC_SEQ_CST); /* the store seen before ready is read again */
