@@ -18,6 +18,7 @@ from dmeda_ctrl.io import (
     is_staged,
     output_directory,
 )
+from dmeda_ctrl.io import files as files_mod
 
 
 def _names(folder: Path) -> list[str]:
@@ -157,19 +158,29 @@ def test_failed_writes_leave_no_new_folders(tmp_path):
 
 # --------------------------------------------------------------------------- atomic writes
 def _failing_write_bytes(monkeypatch: pytest.MonkeyPatch, fraction: float = 0.5) -> list[Path]:
-    """Make ``Path.write_bytes`` write *fraction* of the data, then fail with ENOSPC.
+    """Make the write of a temporary's bytes write *fraction* of the data, then fail with
+    ENOSPC naming no file, as a full disk does (other descriptors write as usual).
 
-    Returns the list of paths it was called on.
+    Returns the temporaries opened for writing.
     """
     calls: list[Path] = []
+    fds: set[int] = set()
+    real_open, real_write = files_mod.open_temporary_fd, os.write
 
-    def write_bytes(self: Path, data: bytes) -> int:
-        calls.append(self)
-        with open(self, "wb") as f:
-            f.write(data[: int(len(data) * fraction)])
-        raise OSError(errno.ENOSPC, "No space left on device", str(self))
+    def opening(tmp):
+        calls.append(Path(tmp))
+        fd = real_open(tmp)
+        fds.add(fd)
+        return fd
 
-    monkeypatch.setattr(Path, "write_bytes", write_bytes)
+    def write(fd, data):
+        if fd not in fds:
+            return real_write(fd, data)
+        real_write(fd, bytes(data)[: int(len(data) * fraction)])
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(files_mod, "open_temporary_fd", opening)
+    monkeypatch.setattr(os, "write", write)
     return calls
 
 
@@ -480,3 +491,27 @@ def test_is_staged_says_whether_atomic_path_writes_to_the_transactions_temporary
             assert tmp.exists()  # the staged temporary, made when the output was declared
             tmp.write_text("x")
     assert out.read_text() == "x" and not is_staged(out)
+
+
+def test_write_all_writes_what_short_writes_leave_and_refuses_a_write_of_nothing(tmp_path, monkeypatch):
+    """A short write (a signal, a pipe) is followed by the rest; a write taking no bytes is an
+    error naming the file given (not a loop without end); without a name, none is made up."""
+    from dmeda_ctrl.io import write_all
+
+    target = tmp_path / "out.bin"
+    real_write = os.write
+    fd = os.open(target, os.O_WRONLY | os.O_CREAT, 0o644)
+    try:
+        monkeypatch.setattr(os, "write", lambda f, data: real_write(f, bytes(data)[:3]))
+        assert write_all(fd, b"0123456789") == 10
+        monkeypatch.setattr(os, "write", lambda f, data: 0)
+        with pytest.raises(OSError, match="the file took no bytes") as err:
+            write_all(fd, b"x", target)
+        assert err.value.errno == errno.EIO and err.value.filename == os.fspath(target)
+        with pytest.raises(OSError) as err:
+            write_all(fd, b"x")
+        assert err.value.filename is None
+    finally:
+        monkeypatch.undo()
+        os.close(fd)
+    assert target.read_bytes() == b"0123456789"

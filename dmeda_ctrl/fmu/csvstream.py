@@ -22,7 +22,6 @@ from __future__ import annotations
 import _thread
 import contextlib
 import ctypes
-import errno
 import os
 import threading
 import time
@@ -34,6 +33,7 @@ import numpy as np
 
 from dmeda_ctrl.errors import DivergenceError
 from dmeda_ctrl.io import atomic_path, is_staged, open_temporary_fd
+from dmeda_ctrl.io import write_all as _write_all  # the tests replace it here
 
 from . import csvwrite
 from .csvwrite import CHUNK_BYTES, _Blocks, _prepared, _quoted_name, _refuse_nonfinite
@@ -75,16 +75,6 @@ class _Aborted(Exception):
 def _min_split(stream: CSVStream) -> int:
     """Fewest rows :meth:`CSVStream.close` shares with the writer (:data:`_MIN_SPLIT_CELLS`)."""
     return max(1, _MIN_SPLIT_CELLS // max(1, len(stream.names)))
-
-
-def _write_all(fd: int, data: Any) -> int:
-    view, done = memoryview(data).cast("B"), 0
-    while done < len(view):
-        wrote = os.write(fd, view[done:])
-        if wrote <= 0:  # no progress: an error, not a loop without end
-            raise OSError(errno.EIO, "writing the CSV: the file took no bytes")
-        done += wrote
-    return done
 
 
 class CSVStream:

@@ -50,6 +50,7 @@ from .files import (
     is_staged,
     open_temporary,
     open_temporary_fd,
+    write_all,
 )
 from .folders import OUTPUT_MARKER, atomic_directory, check_output_directory, output_directory
 from .inputs import loads_json, read_bytes_file, read_json_file, read_text_file
@@ -67,6 +68,7 @@ __all__ = [
     "open_temporary",
     "open_temporary_fd",
     "is_staged",
+    "write_all",
     "atomic_directory",
     "OUTPUT_MARKER",
     "check_output_directory",

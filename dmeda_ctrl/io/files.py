@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import errno
 import os
 import stat
 from collections.abc import Iterator, Mapping
@@ -38,6 +39,7 @@ __all__ = [
     "open_temporary",
     "open_temporary_fd",
     "is_staged",
+    "write_all",
 ]
 
 _PathLike = str | os.PathLike[str]
@@ -448,9 +450,52 @@ def atomic_write_bytes(path: _PathLike, data: bytes) -> Path:
     Path
         *path*.
     """
+    # not Path.write_bytes: its truncating open makes ext4 write the file out at the close
+    # (auto_da_alloc, about 0.1 ms a megabyte); a new temporary is empty already
     with atomic_path(path) as tmp:
-        tmp.write_bytes(data)
+        fd = open_temporary_fd(tmp)
+        try:
+            write_all(fd, data, tmp)
+        finally:
+            os.close(fd)
     return Path(path)
+
+
+def write_all(fd: int, data: Any, name: _PathLike | None = None) -> int:
+    """Write all of *data* (a bytes-like object) to the descriptor *fd*.
+
+    Parameters
+    ----------
+    fd : int
+        Open for writing.
+    data : bytes-like
+        What to write.
+    name : path-like, optional
+        The file's name, given to an error that names none (a full disk's ``ENOSPC`` names no
+        file): an :func:`atomic_path` temporary's is then reported as the user's file.
+
+    Returns
+    -------
+    int
+        The bytes written.
+
+    Raises
+    ------
+    OSError
+        The write failed, or took no bytes (``EIO``: an error, not a loop without end).
+    """
+    view, done = memoryview(data).cast("B"), 0
+    try:
+        while done < len(view):
+            wrote = os.write(fd, view[done:])
+            if wrote <= 0:
+                raise OSError(errno.EIO, "the file took no bytes")
+            done += wrote
+    except OSError as exc:
+        if name is not None and exc.filename is None and exc.errno:
+            raise OSError(exc.errno, exc.strerror, os.fspath(name)) from exc
+        raise
+    return done
 
 
 def atomic_write_text(path: _PathLike, text: str, encoding: str = "utf-8") -> Path:
