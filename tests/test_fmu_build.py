@@ -574,6 +574,19 @@ def test_helper_cache_a_changed_header_is_a_new_entry(monkeypatch, tmp_path, cac
     assert helper_cache.entry_name(cc, "cloop.c") not in names  # no header: a third key
 
 
+@pytest.mark.parametrize(
+    "variable", ["CPATH", "C_INCLUDE_PATH", "COMPILER_PATH", "GCC_EXEC_PREFIX", "LIBRARY_PATH"]
+)
+def test_helper_cache_key_follows_the_compilers_search_paths(monkeypatch, variable):
+    """Headers found on another CPATH (say) are other code: the entry is another one."""
+    monkeypatch.delenv(variable, raising=False)
+    before = helper_cache.entry_name("gcc", "cloop.c")
+    monkeypatch.setenv(variable, "/opt/other/include")
+    assert helper_cache.entry_name("gcc", "cloop.c") != before
+    monkeypatch.delenv(variable)
+    assert helper_cache.entry_name("gcc", "cloop.c") == before
+
+
 def test_helper_cache_rebuilds_a_corrupt_entry(monkeypatch, tmp_path, cache_root):
     log = _logging_compiler(tmp_path, monkeypatch)
     folder = cache_root / helper_cache.CACHE_KIND

@@ -120,6 +120,11 @@ def _included(text: str, headers: Mapping[str, str]) -> dict[str, str]:
     return found
 
 
+#: Variables that change what the compiler reads (its header, program and library search
+#: paths, GCC's and Clang's alike): a library built under other values is another entry.
+_COMPILER_ENVIRONMENT = ("CPATH", "C_INCLUDE_PATH", "COMPILER_PATH", "GCC_EXEC_PREFIX", "LIBRARY_PATH")
+
+
 def _key(cc: str, source: str, text: str, headers: Mapping[str, str]) -> str:
     parts = [source, text]
     included = _included(text, headers)
@@ -128,6 +133,7 @@ def _key(cc: str, source: str, text: str, headers: Mapping[str, str]) -> str:
     for name in sorted(headers):
         parts += [name, headers[name]]
     parts += [compiler_identity(cc), *FLAGS]
+    parts += [f"{name}={os.environ.get(name, '')}" for name in _COMPILER_ENVIRONMENT]
     parts += [sys.platform, platform.machine(), str(struct.calcsize("P"))]
     return hashlib.sha256("\0".join(parts).encode()).hexdigest()[:24]
 
