@@ -52,7 +52,8 @@ _MIN_SPLIT_CELLS = 16384
 #: This process's id (the one element), renewed in a child forked by :func:`os.fork`: a test
 #: of it costs no system call.
 _PROCESS = [os.getpid()]
-os.register_at_fork(after_in_child=lambda: _PROCESS.__setitem__(0, os.getpid()))
+if hasattr(os, "register_at_fork"):  # POSIX: where there is no fork, there is no child
+    os.register_at_fork(after_in_child=lambda: _PROCESS.__setitem__(0, os.getpid()))
 
 #: The dtypes formatted in place (dtype objects: an array's is the same object, found by
 #: identity; a scalar type would be converted at every comparison).
