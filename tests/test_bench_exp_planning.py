@@ -197,6 +197,7 @@ def test_fmu_peer_rows_name_each_engine():
         "csv_values_per_second": None,
         "csv_stream_added_wall_fraction": None,
         "csv_stream_added_wall_fraction_free_core": None,
+        "csv_stream_fixed_fraction": None,
         "csv_stream_open_close_ms": None,
         "csv_stream_loop_slowdown_fraction": None,
         "sibling_thread_slowdown_fraction": None,

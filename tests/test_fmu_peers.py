@@ -43,6 +43,7 @@ def test_peer_benchmark_states_why_libcosim_is_missing(monkeypatch, tmp_path):
         "csv_stream_sibling_slowdown_fraction",
         "csv_stream_pairs_with_a_free_core",
         "csv_stream_added_wall_fraction_free_core",
+        "csv_stream_fixed_fraction",
     }
     lo, hi = row["csv_stream_added_wall_fraction_range"]
     assert row["csv_stream_pairs"] == 3 and lo <= row["csv_stream_added_wall_fraction"] <= hi
@@ -51,9 +52,22 @@ def test_peer_benchmark_states_why_libcosim_is_missing(monkeypatch, tmp_path):
     assert row["csv_stream_sibling_slowdown_fraction"] > -1.0  # a ratio of wall times, minus 1
     fixed = 1e-3 * (row["csv_stream_open_ms"] + row["csv_stream_close_ms"])  # medians: not exact sums
     assert row["csv_stream_added_wall_fraction"] > row["csv_stream_loop_slowdown_fraction"] or fixed == 0
+    assert row["csv_stream_fixed_fraction"] > 0  # opening and closing over the plain loop
     assert (tmp_path / "peer_streamed.csv").read_text().count("\n") == 1 + 21  # header, 20 steps
     assert len(out["load_average_before"]) == 3 and out["cpu_count"] >= 1
     assert row["csv_stream_control_speedup"] > 0 and 0 <= row["csv_stream_pairs_with_a_free_core"] <= 3
     assert row["csv_columns"] == 1 + 2 + 2 + 2 and row["csv_fraction_of_stepping"] > 0  # time + Real outputs
     assert row["csv_values_per_second"] > 0 and out["csv_formatter"] == "compiled"
     assert row["fmpy_vs_dmeda_max_difference"] == 0.0 and row["dmeda"]["us_per_step"] > 0
+
+
+def test_stream_cost_splits_the_added_time_into_the_fixed_part_and_the_loops(monkeypatch, tmp_path):
+    """Per pair: the added wall fraction is the loop's slowdown plus the opening and closing
+    over the plain loop (fixed_fraction), to rounding; the CSV is the whole table."""
+    spec = _chain(monkeypatch)
+    rows = peers.stream_cost(spec, 0.05, 1e-3, tmp_path / "s.csv", pairs=2)
+    assert len(rows) == 2
+    for r in rows:
+        assert r["fixed_fraction"] > 0 and r["open_ms"] > 0 and r["close_ms"] > 0
+        assert abs(r["added_wall_fraction"] - (r["loop_slowdown_fraction"] + r["fixed_fraction"])) < 1e-9
+    assert (tmp_path / "s.csv").read_text().count("\n") == 1 + 51  # header, 50 steps and the start

@@ -460,6 +460,7 @@ def _peer_rows(peers: dict[str, Any]) -> list[dict[str, Any]]:
                 "csv_stream_added_wall_fraction_free_core": row.get(
                     "csv_stream_added_wall_fraction_free_core"
                 ),
+                "csv_stream_fixed_fraction": row.get("csv_stream_fixed_fraction"),
                 "csv_stream_open_close_ms": _sum_or_none(
                     row.get("csv_stream_open_ms"), row.get("csv_stream_close_ms")
                 ),

@@ -135,7 +135,9 @@ def stream_cost(
     -------
     list of dict
         Per pair: ``added_wall_fraction`` (the wall time the CSV adds, as above, over the plain
-        loop's), ``loop_slowdown_fraction`` (the streamed loop over the plain one, minus 1),
+        loop's), ``fixed_fraction`` (its opening and closing alone over the plain loop: the
+        part that does not depend on how the second core shares the machine),
+        ``loop_slowdown_fraction`` (the streamed loop over the plain one, minus 1),
         ``open_ms`` and ``close_ms`` (the stream's opening and closing), ``tail_rows`` (rows the
         closing thread formatted), ``added_run_wall_fraction`` (the whole runs' difference: the
         set-up's scatter included), ``added_cpu_fraction`` (CPU time of all threads the CSV adds
@@ -158,6 +160,7 @@ def stream_cost(
         out.append(
             {
                 "added_wall_fraction": (streamed["wall_seconds"] - loop + fixed) / loop,
+                "fixed_fraction": fixed / loop,
                 "loop_slowdown_fraction": streamed["wall_seconds"] / loop - 1.0,
                 "open_ms": 1e3 * facts["open_seconds"],
                 "close_ms": 1e3 * facts["close_seconds"],
