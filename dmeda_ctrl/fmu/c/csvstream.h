@@ -48,8 +48,8 @@ typedef struct {
     /* the rest on lines of their own: the writer's stores there (its rows taken, the lock)
        do not take from the producer the line it reads after every chunk of steps, and the
        table (allocated aligned) shares no line with whatever the heap puts beside it, which
-       the stepping loop might write while the writer spins (a cost that changed from one
-       process to the next with the heap's layout) */
+       the stepping loop might write while the writer spins (false sharing, a cost that would
+       change from one process to the next with the heap's layout) */
     _Alignas(CACHE_LINE) int ncols;
     const char **cols;
     intptr_t *strides;
