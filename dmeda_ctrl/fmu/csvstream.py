@@ -8,7 +8,9 @@ float64/int64 columns (a run's record arrays) the writer is a C thread of the fo
 (``c/csvfmt.c``, ``c/csvstream.h``): it formats and writes without Python, so it never holds the
 GIL the stepping loop needs between its chunks.  Those threads are pooled (a closed table's
 thread waits for the next one) and spin a while before they sleep, so neither a table nor a
-block of rows costs a thread's start or a wake-up between CPUs.  Otherwise the writer is a
+block of rows costs a thread's start or a wake-up between CPUs; rows are handed over by
+storing their count in a word of the writer's table, which it spins on (no foreign call,
+unless it sleeps or has stopped).  Otherwise the writer is a
 Python thread around the same formatter (or the ``repr`` fallback).
 
 A process forked while a stream is open leaves it alone: there, dropping or aborting it
