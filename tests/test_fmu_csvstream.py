@@ -45,6 +45,19 @@ def _numeric(n: int, seed: int) -> dict[str, np.ndarray]:
     return {k: (v.astype(np.int64) if v.dtype.kind == "i" else v) for k, v in _table(n, seed).items()}
 
 
+def _within(seconds: float, done) -> bool:
+    """Poll *done* every millisecond for up to *seconds*: whether it came true (its last answer)."""
+    deadline = time.monotonic() + seconds
+    while not done() and time.monotonic() < deadline:
+        time.sleep(1e-3)
+    return bool(done())
+
+
+def _size(path) -> int:
+    """The file's size (0 before it exists: the compiled writer creates it on its thread)."""
+    return os.path.getsize(path) if os.path.exists(path) else 0
+
+
 def _filled_in_chunks(path, full, chunk, rows, chunk_bytes=None):
     """Fill empty columns row block by row block, saying each block ready; end after *rows*."""
     live = {k: np.zeros_like(v) for k, v in full.items()}
@@ -397,10 +410,7 @@ def test_a_stream_dropped_unclosed_stops_its_writer_and_leaves_nothing(tmp_path,
     del stream
     gc.collect()
     # a Python writer formatting a block holds the stream until the block is done: it aborts then
-    deadline = time.monotonic() + 30
-    while list(tmp_path.iterdir()) and time.monotonic() < deadline:
-        time.sleep(1e-3)
-    assert list(tmp_path.iterdir()) == []
+    assert _within(30, lambda: not list(tmp_path.iterdir())), list(tmp_path.iterdir())
 
 
 def test_a_write_that_takes_no_bytes_is_an_error_not_a_loop(monkeypatch):
@@ -564,10 +574,7 @@ def test_a_stream_dropped_while_the_python_writer_formats_its_block_is_aborted_b
     assert started.wait(30)  # the writer holds the stream (a strong reference) in its block
     del stream
     go.set()
-    deadline = time.monotonic() + 10
-    while list(tmp_path.iterdir()) and time.monotonic() < deadline:
-        time.sleep(1e-3)
-    assert list(tmp_path.iterdir()) == []
+    assert _within(10, lambda: not list(tmp_path.iterdir())), list(tmp_path.iterdir())
 
 
 def test_a_stream_in_a_cycle_collected_as_its_python_writer_takes_a_block_is_aborted(tmp_path, monkeypatch):
@@ -613,19 +620,13 @@ def test_a_stream_dropped_unclosed_is_aborted_at_once_not_at_a_cyclic_collection
 
     stream = csvstream.CSVStream(tmp_path / "r.csv", _numeric(3000, seed=16))
     stream.rows_ready(1000)
-    deadline = time.monotonic() + 30
-    while not list(tmp_path.iterdir()) and time.monotonic() < deadline:
-        time.sleep(1e-3)  # the compiled writer has created its temporary
-    assert list(tmp_path.iterdir())
+    assert _within(30, lambda: list(tmp_path.iterdir()))  # the compiled writer has created its temporary
     gc.disable()
     try:
         del stream
         # at once, or (a Python writer formatting a block holds the stream) when that block is
         # done: never only at a cyclic collection, which is off
-        deadline = time.monotonic() + 30
-        while list(tmp_path.iterdir()) and time.monotonic() < deadline:
-            time.sleep(1e-3)
-        assert list(tmp_path.iterdir()) == []
+        assert _within(30, lambda: not list(tmp_path.iterdir())), list(tmp_path.iterdir())
     finally:
         gc.enable()
 
@@ -668,14 +669,10 @@ def test_a_compiled_writer_gone_to_sleep_is_woken_by_the_next_rows_not_only_by_t
     stream = csvstream.CSVStream(tmp_path / "run.csv", full, chunk_bytes=4096)
     try:
         assert isinstance(stream._writer, csvstream._CWriter)
-        deadline = time.monotonic() + 5.0
-        while not stream._writer._words[1] and time.monotonic() < deadline:  # the writer sleeps
-            time.sleep(1e-3)
-        assert stream._writer._words[1], "the writer never went to sleep waiting for rows"
+        asleep = _within(5, lambda: stream._writer._words[1])
+        assert asleep, "the writer never went to sleep waiting for rows"
         stream.rows_ready(len(full["time"]))
-        while os.path.getsize(stream._tmp) < len(expected) and time.monotonic() < deadline:
-            time.sleep(1e-3)
-        assert os.path.getsize(stream._tmp) == len(expected)  # written before the close
+        assert _within(5, lambda: _size(stream._tmp) == len(expected))  # written before the close
     finally:
         stream.close(len(full["time"]))
     assert (tmp_path / "run.csv").read_bytes() == expected
@@ -691,14 +688,7 @@ def test_rows_fewer_than_a_block_that_wait_are_written_before_the_close(tmp_path
         assert isinstance(stream._writer, csvstream._CWriter)
         stream.rows_ready(40)
         expected = len(csvwrite.csv_bytes({k: v[:40] for k, v in full.items()}))
-        deadline = time.monotonic() + 5.0
-
-        def size() -> int:  # the writer creates the temporary on its thread
-            return os.path.getsize(stream._tmp) if os.path.exists(stream._tmp) else 0
-
-        while size() < expected and time.monotonic() < deadline:
-            time.sleep(1e-3)
-        assert size() == expected  # the 40 rows, with the stream open
+        assert _within(5, lambda: _size(stream._tmp) == expected)  # the 40 rows, with the stream open
     finally:
         stream.close(5000)
     assert (tmp_path / "run.csv").read_bytes() == csvwrite.csv_bytes(full)
