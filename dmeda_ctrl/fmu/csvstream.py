@@ -64,8 +64,9 @@ _DIRECT = (np.dtype(np.float64), np.dtype(np.int64))
 #: The compiled writer's three words at the start of its table (``c/csvstream.h``).
 _WORDS = ctypes.c_long * 3
 
-#: The facts of a stopped compiled writer (``dmeda_csv_stream_facts``) and the rows it took.
-_CLOSE_FACTS = ctypes.c_long * 7
+#: The compiled writer's facts (``dmeda_csv_stream_facts``: six), and the rows it took (the
+#: seventh, where ``dmeda_csv_stream_close`` stopped it).
+_FACTS = ctypes.c_long * 7
 
 #: Whether the writer may be the compiled one (the tests switch it off to run the Python writer).
 _C_WRITER = True
@@ -386,7 +387,7 @@ class _CWriter:
     def split(self, rows: int) -> int:
         """Leave the writer the first half of what it has not taken (all, if little is left:
         then it is also stopped here, and its facts read, in the same call)."""
-        out = _CLOSE_FACTS()
+        out = _FACTS()
         mid = int(self._lib.dmeda_csv_stream_close(self._h, rows, self._min_split, out))
         if mid == rows:
             self._taken, self._final = int(out[6]), list(out[:6])
@@ -401,11 +402,11 @@ class _CWriter:
         """The writer's state (read once it is stopped: it changes no more)."""
         if self._final is not None:
             return self._final
-        out = (ctypes.c_long * 6)()
+        out = _FACTS()
         self._lib.dmeda_csv_stream_facts(self._h, out)
         if self._taken is not None:
-            self._final = list(out)
-        return list(out)
+            self._final = list(out[:6])
+        return list(out[:6])
 
     def file(self, fd: int) -> int:
         """The descriptor of the file the writer opened (-1: none), once it is stopped."""

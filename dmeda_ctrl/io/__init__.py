@@ -28,8 +28,8 @@ Leftovers of killed runs
     in a folder, :func:`clean_stale_temporaries` removes there the ``.NAME.dmeda-tmp-PID-*``
     entries of processes that no longer run and puts back (or removes) their
     ``.NAME.dmeda-old-PID`` backups (once per process and folder: listing the folder at every
-    write would cost more than writing a small file); :func:`clean_stale_fmu_folders` does the same for the ``dmeda_fmu_PID_*`` FMU
-    extraction folders in the temporary directory.
+    write would cost more than writing a small file); :func:`clean_stale_fmu_folders` does
+    the same for the ``dmeda_fmu_PID_*`` FMU extraction folders in the temporary directory.
 
 JSON
     :func:`to_jsonable` / :func:`dumps_json` write strict JSON.  Convention for non-finite
