@@ -19,7 +19,7 @@ def test_peer_benchmark_states_why_libcosim_is_missing(monkeypatch, tmp_path):
     spec = _chain(monkeypatch)
     monkeypatch.setattr(peers, "robot_system", lambda folder, step: spec)
     monkeypatch.setattr(peers, "libcosim_missing", lambda: "libcosimpy is not importable (test)")
-    out = peers.peer_benchmark(tmp_path, 0.02, 1e-3, repeats=1)
+    out = peers.peer_benchmark(tmp_path, 0.02, 1e-3, repeats=1, stream_pairs=3)
     assert out["skipped"] == {"libcosim": "libcosimpy is not importable (test)"}
     row = out["systems"]["chain"]
     assert set(row) == {
@@ -44,9 +44,13 @@ def test_peer_benchmark_states_why_libcosim_is_missing(monkeypatch, tmp_path):
         "csv_stream_pairs_with_a_free_core",
         "csv_stream_added_wall_fraction_free_core",
         "csv_stream_fixed_fraction",
+        "csv_stream_control_fraction",
+        "csv_stream_control_fraction_range",
     }
     lo, hi = row["csv_stream_added_wall_fraction_range"]
     assert row["csv_stream_pairs"] == 3 and lo <= row["csv_stream_added_wall_fraction"] <= hi
+    lo, hi = row["csv_stream_control_fraction_range"]
+    assert -1.0 < lo <= row["csv_stream_control_fraction"] <= hi
     assert row["csv_stream_writer_cpu_fraction"] >= 0 and row["csv_stream_close_ms"] > 0
     assert row["csv_stream_open_ms"] > 0 and out["csv_stream_duration"] == 0.02
     assert row["csv_stream_sibling_slowdown_fraction"] > -1.0  # a ratio of wall times, minus 1
@@ -71,3 +75,20 @@ def test_stream_cost_splits_the_added_time_into_the_fixed_part_and_the_loops(mon
         assert r["fixed_fraction"] > 0 and r["open_ms"] > 0 and r["close_ms"] > 0
         assert abs(r["added_wall_fraction"] - (r["loop_slowdown_fraction"] + r["fixed_fraction"])) < 1e-9
     assert (tmp_path / "s.csv").read_text().count("\n") == 1 + 51  # header, 50 steps and the start
+
+
+def test_stream_cost_rotates_the_plain_streamed_and_control_runs(monkeypatch, tmp_path):
+    """Each kind of run takes each place of a pair once in three pairs (the layout of memory
+    changes from run to run: a fixed order would favour one kind); the control is a plain run."""
+    spec = _chain(monkeypatch)
+    calls, real = [], peers.run_dmeda
+
+    def run(spec, duration, step, csv=None, stream=None):
+        calls.append(stream)
+        return real(spec, duration, step, csv=csv, stream=stream)
+
+    monkeypatch.setattr(peers, "run_dmeda", run)
+    rows = peers.stream_cost(spec, 0.01, 1e-3, tmp_path / "s.csv", pairs=3)
+    assert len(calls) == 9 and all(r["control_fraction"] > -1.0 for r in rows)
+    places = [[c is not None for c in calls[3 * i : 3 * i + 3]].index(True) for i in range(3)]
+    assert sorted(places) == [0, 1, 2]  # the streamed run first, second and third once each

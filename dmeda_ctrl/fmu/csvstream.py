@@ -135,13 +135,16 @@ class CSVStream:
         began = time.perf_counter()
         self.names = list(columns)
         self._columns = [np.asarray(v) for v in columns.values()]
-        if any(a.ndim != 1 for a in self._columns):
-            raise ValueError("CSV columns must be 1-D")
         self._n = self._columns[0].size if self._columns else 0
-        if any(a.size != self._n for a in self._columns):
-            raise ValueError(f"CSV columns differ in length: {sorted({a.size for a in self._columns})}")
         # float64/int64 columns are formatted in place; others are converted block by block
-        self._direct = all(a.dtype in _DIRECT for a in self._columns)
+        self._direct = True
+        for a in self._columns:  # one pass (this is on the stepping's path)
+            if a.ndim != 1:
+                raise ValueError("CSV columns must be 1-D")
+            if a.size != self._n:
+                raise ValueError(f"CSV columns differ in length: {sorted({a.size for a in self._columns})}")
+            if a.dtype not in _DIRECT:
+                self._direct = False
         writer_bytes = min(CHUNK_BYTES if chunk_bytes is None else int(chunk_bytes), WRITER_BLOCK_BYTES)
         # the closing thread's formatters of the tail and of the writer's rest (each its own
         # buffer), made when close() has rows to format

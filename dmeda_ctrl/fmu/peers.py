@@ -51,7 +51,16 @@ __all__ = [
     "run_fmpy",
     "run_libcosim",
     "peer_benchmark",
+    "STREAM_PAIRS_PER_ROUND",
 ]
+
+
+#: Pairs of :func:`stream_cost` per round of :func:`peer_benchmark`.  Two plain loops of the
+#: chain differ by up to 25 % from one run to the next, in a sequence that repeats from one
+#: process to the next (the memory's layout, not the machine's load), so the median of a few
+#: pairs moves by some per cent: the control's median over 15 pairs ranged from -4 to +12 %
+#: in six processes, over 45 pairs from -2 to +3 %.  A pair costs some 30 ms.
+STREAM_PAIRS_PER_ROUND = 15
 
 
 def run_dmeda(
@@ -112,14 +121,18 @@ def stream_cost(
 ) -> list[dict[str, float]]:
     """What writing the CSV while stepping adds, from *pairs* runs with and without it, interleaved.
 
-    Each pair runs the system without a result file and with ``--csv`` streamed (the order
-    alternating between pairs).  The time the CSV adds is the streamed run's stepping loop over
-    the plain one's, plus the stream's opening (the temporary, the header, the writer's start)
+    Each pair runs the system without a result file and with ``--csv`` streamed, and once
+    more without a result file: the control (the third run against the first: two runs of the
+    same kind), in an order that rotates from one pair to the next, so that each kind takes
+    each place equally.  The time the CSV adds is the streamed run's stepping loop over the
+    plain one's, plus the stream's opening (the temporary, the header, the writer's start)
     and its closing (the rows left, the rename): everything between the FMUs' set-up and the
     renamed file that the CSV costs, without the set-up's own scatter (instantiating the FMUs
-    varies by more than the loop takes).  The CSV is removed before each pair: replacing an
-    existing file by a rename makes ext4 write the new one out first (``auto_da_alloc``),
-    milliseconds that any writer of that file pays.
+    varies by more than the loop takes).  Two loops of the same kind differ too, from one run
+    to the next (:data:`STREAM_PAIRS_PER_ROUND`; the control measures it), so the figures are
+    medians over many pairs.  The CSV is removed before each
+    pair: replacing an existing file by a rename makes ext4 write the new one out first
+    (``auto_da_alloc``), milliseconds that any writer of that file pays.
 
     Parameters
     ----------
@@ -138,6 +151,8 @@ def stream_cost(
         loop's), ``fixed_fraction`` (its opening and closing alone over the plain loop: the
         part that does not depend on how the second core shares the machine),
         ``loop_slowdown_fraction`` (the streamed loop over the plain one, minus 1),
+        ``control_fraction`` (the control's loop over the plain one, minus 1: what the same
+        comparison gives with no CSV at all),
         ``open_ms`` and ``close_ms`` (the stream's opening and closing), ``tail_rows`` (rows the
         closing thread formatted), ``added_run_wall_fraction`` (the whole runs' difference: the
         set-up's scatter included), ``added_cpu_fraction`` (CPU time of all threads the CSV adds
@@ -147,14 +162,16 @@ def stream_cost(
     """
     out = []
     data = bytes(4 * 2**20)
+    order = ("plain", "streamed", "control")
     for i in range(max(1, int(pairs))):
         one, two = thread_control(data)
-        kinds = (None, csv) if i % 2 == 0 else (csv, None)
         # a new file each time: renaming over an existing one makes ext4 flush it first
         # (auto_da_alloc, milliseconds), a cost of the file system, not of the recording
         csv.unlink(missing_ok=True)
-        runs = {k: run_dmeda(spec, duration, step, stream=k) for k in kinds}
-        plain, streamed = runs[None], runs[csv]
+        runs = {}
+        for kind in order[i % 3 :] + order[: i % 3]:
+            runs[kind] = run_dmeda(spec, duration, step, stream=csv if kind == "streamed" else None)
+        plain, streamed = runs["plain"], runs["streamed"]
         facts, loop = streamed["stream"], plain["wall_seconds"]
         fixed = facts["open_seconds"] + facts["close_seconds"]
         out.append(
@@ -162,6 +179,7 @@ def stream_cost(
                 "added_wall_fraction": (streamed["wall_seconds"] - loop + fixed) / loop,
                 "fixed_fraction": fixed / loop,
                 "loop_slowdown_fraction": streamed["wall_seconds"] / loop - 1.0,
+                "control_fraction": runs["control"]["wall_seconds"] / loop - 1.0,
                 "open_ms": 1e3 * facts["open_seconds"],
                 "close_ms": 1e3 * facts["close_seconds"],
                 "tail_rows": float(facts["tail_rows"]),
@@ -223,6 +241,7 @@ def peer_benchmark(
     repeats: int = 3,
     reference_fmus: str | os.PathLike[str] | None = None,
     stream_duration: float | None = None,
+    stream_pairs: int = STREAM_PAIRS_PER_ROUND,
 ) -> dict[str, Any]:
     """µs per communication step of dmeda, the FMPy hand loop and libcosim on both systems.
 
@@ -240,6 +259,8 @@ def peer_benchmark(
         Simulated time of the runs that measure the CSV written while stepping (default
         *duration*; ``dmeda bench fmu`` uses 10 s: a file's opening and closing cost a fixed
         0.3-0.5 ms, which a 5 s run's 2 ms of stepping would mostly measure).
+    stream_pairs : int
+        Pairs of :func:`stream_cost` per round (default :data:`STREAM_PAIRS_PER_ROUND`).
 
     Returns
     -------
@@ -248,7 +269,7 @@ def peer_benchmark(
         ``csv_fraction_of_stepping`` (CPU time of writing dmeda's result as CSV after the run,
         atomically, over its stepping loop's), ``csv_columns`` and ``csv_values_per_second``;
         the CSV written while stepping (:func:`stream_cost` over ``csv_stream_duration``, medians
-        over ``csv_stream_pairs`` interleaved pairs, three per round):
+        over ``csv_stream_pairs`` interleaved pairs, *stream_pairs* per round):
         ``csv_stream_added_wall_fraction`` (the target ≤ 0.2; its range beside) and the other
         keys of :func:`stream_cost` with the prefix ``csv_stream_``;
         ``csv_stream_sibling_slowdown_fraction`` (:func:`sibling_slowdown`: what an unrelated
@@ -294,7 +315,7 @@ def peer_benchmark(
                 r = run(spec, duration, step)
                 if name not in best or r["cpu_seconds"] < best[name]["cpu_seconds"]:
                     best[name] = r
-            pairs += stream_cost(spec, stream_duration, step, streamed)
+            pairs += stream_cost(spec, stream_duration, step, streamed, pairs=stream_pairs)
             sibling.append(sibling_slowdown(spec, stream_duration, step, runs=1))
         row: dict[str, Any] = {
             name: {
@@ -310,10 +331,8 @@ def peer_benchmark(
         row["csv_stream_pairs"] = len(pairs)
         for key in pairs[0]:
             row[f"csv_stream_{key}"] = float(np.median([p[key] for p in pairs]))
-        row["csv_stream_added_wall_fraction_range"] = [
-            min(p["added_wall_fraction"] for p in pairs),
-            max(p["added_wall_fraction"] for p in pairs),
-        ]
+        for key in ("added_wall_fraction", "control_fraction"):
+            row[f"csv_stream_{key}_range"] = [min(p[key] for p in pairs), max(p[key] for p in pairs)]
         free = [p["added_wall_fraction"] for p in pairs if p["control_speedup"] >= _FREE_CORE]
         row["csv_stream_pairs_with_a_free_core"] = len(free)
         row["csv_stream_sibling_slowdown_fraction"] = float(np.median(sibling))

@@ -123,18 +123,12 @@ def _open_stream(csv: str | os.PathLike[str], plan: RunPlan, recs: list[Any]) ->
     sources = [plan.grid, *by_key.values()]
     sources += [b.table for b in plan.blocks if isinstance(b, SignalBlock)]
     # a column whose memory is a source's (a view of it, or the source) shows the rows filled
-    # later; a copy is freshly allocated, a memory of its own
-    owners = {id(_owner(src)) for src in sources}
-    if not all(id(_owner(c)) in owners for c in columns.values()):
+    # later; a copy is freshly allocated, a memory of its own.  A view's base is the object that
+    # owns the memory (numpy makes a view of a view a view of the owner)
+    owners = {id(src if src.base is None else src.base) for src in sources}
+    if not all(id(c if c.base is None else c.base) in owners for c in columns.values()):
         return None
     return CSVStream(csv, columns)
-
-
-def _owner(a: np.ndarray) -> Any:
-    """The object that owns *a*'s memory (numpy keeps a view's base the owner itself)."""
-    while isinstance(a.base, np.ndarray):
-        a = a.base
-    return a if a.base is None else a.base
 
 
 def _finish_csv(

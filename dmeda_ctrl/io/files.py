@@ -344,9 +344,11 @@ class _AtomicPath:
     write (a generator's frame and contextlib's wrapper cost more than writing a small file)."""
 
     def __init__(self, path: _PathLike, suffix: str | None, create: bool) -> None:
-        self._target, self._suffix, self._create = Path(path), suffix, create
+        self._target = path if isinstance(path, Path) else Path(path)
+        self._suffix, self._create = suffix, create
         self._staged: contextlib.AbstractContextManager[Path] | None = None
-        self._tmp, self._created, self._owner = self._target, list[Path](), -1
+        self._created: list[Path] = []
+        self._tmp, self._owner = self._target, -1
         self._open = False  # entered, not exited, not staged: the temporary is this block's
 
     def __enter__(self) -> Path:

@@ -349,7 +349,7 @@ def atomic_directory(path: _PathLike, overwrite: bool = True, check: Any = None)
     try:
         created = _make_parents(target.parent)
         clean_stale_temporaries(target.parent)
-        tmp = Path(tempfile.mkdtemp(prefix=_temp_prefix(target), dir=target.parent))
+        tmp = Path(tempfile.mkdtemp(prefix=_temp_prefix(target.name), dir=target.parent))
     except OSError as exc:
         _remove_created(created)
         raise _write_error(exc, target) from exc

@@ -181,8 +181,9 @@ def clean_stale_fmu_folders(folder: _PathLike | None = None) -> list[Path]:
 _TEMP_NAME_KEPT = 120
 
 
-def _temp_prefix(target: Path) -> str:
-    return f".{target.name[:_TEMP_NAME_KEPT]}.dmeda-tmp-{os.getpid()}-"
+def _temp_prefix(name: str) -> str:
+    """The start of a temporary's name for a target named *name*."""
+    return f".{name[:_TEMP_NAME_KEPT]}.dmeda-tmp-{os.getpid()}-"
 
 
 def _old_name(target: Path) -> Path:
@@ -225,10 +226,11 @@ def _errors_name_target(tmp: Path, target: Path) -> Iterator[None]:
         raise
 
 
-def _make_parents(folder: Path) -> list[Path]:
+def _make_parents(folder: _PathLike) -> list[Path]:
     """Create *folder* and its missing ancestors; return those created, deepest first."""
-    if os.path.isdir(folder):  # the usual case: one stat, not one per ancestor and a failing mkdir
+    if os.path.isdir(folder or "."):  # the usual case: one stat, not one per ancestor and a failing mkdir
         return []
+    folder = Path(folder)
     missing = [p for p in [folder, *folder.parents] if not os.path.lexists(p)]
     folder.mkdir(parents=True, exist_ok=True)
     return missing
@@ -243,33 +245,43 @@ def _remove_created(folders: Iterable[Path]) -> None:
             return
 
 
-def _prepare_beside(target: Path, created: list[Path] | None) -> None:
+def _prepare_beside(target: Path, created: list[Path] | None) -> tuple[str, str]:
     """Make *target*'s folder (those made appended to *created*); clean what killed runs left
     there, the first time this process writes in that folder (what runs killed since leave,
-    the next process cleans)."""
-    folder = target.parent
+    the next process cleans).  The folder's name (``""``: the current one) and *target*'s.
+
+    Names, not paths: a :class:`~pathlib.Path`'s parts are Python code each, and this runs at
+    every write (a CSV written while stepping pays it in the stepping's time)."""
+    folder, name = os.path.split(os.fspath(target))
     try:
         made = _make_parents(folder)
         if created is not None:
             created.extend(made)
-        key = os.fspath(folder)
-        if not os.path.isabs(key):  # the same name is another folder after a chdir
-            key = os.path.join(os.getcwd(), key)
-        if made or key not in _TIDIED:
-            clean_stale_temporaries(folder)
+        key = folder if os.path.isabs(folder) else os.path.join(os.getcwd(), folder)
+        if made or key not in _TIDIED:  # a relative name is another folder after a chdir
+            clean_stale_temporaries(folder or ".")
             if len(_TIDIED) >= _TIDIED_MAX:
                 _TIDIED.clear()
             _TIDIED.add(key)
     except OSError as exc:
         raise _write_error(exc, target) from exc
+    return folder, name
+
+
+def _temp_suffix(name: str, suffix: str | None) -> str:
+    """*suffix*, else the name's (:attr:`pathlib.PurePath.suffix`'s rule), else ``.tmp``."""
+    if suffix:
+        return suffix
+    dot = name.rfind(".")
+    return name[dot:] if 0 < dot < len(name) - 1 else ".tmp"
 
 
 def _new_temp_file(target: Path, suffix: str | None, created: list[Path] | None = None) -> Path:
     """A new empty temporary beside *target*; folders made for it are appended to *created*."""
-    _prepare_beside(target, created)
+    folder, name = _prepare_beside(target, created)
     try:
         fd, tmp = tempfile.mkstemp(
-            prefix=_temp_prefix(target), suffix=suffix or target.suffix or ".tmp", dir=target.parent
+            prefix=_temp_prefix(name), suffix=_temp_suffix(name, suffix), dir=folder or "."
         )
     except OSError as exc:
         raise _write_error(exc, target) from exc
@@ -283,8 +295,10 @@ def _new_temp_name(target: Path, suffix: str | None, created: list[Path] | None 
     Whoever creates it must do so exclusively (``O_CREAT | O_EXCL``): the name is random, so
     only another process's file of the same name, unlikely, makes that fail.
     """
-    _prepare_beside(target, created)
-    return target.parent / f"{_temp_prefix(target)}{os.urandom(6).hex()}{suffix or target.suffix or '.tmp'}"
+    folder, name = _prepare_beside(target, created)
+    return Path(
+        os.path.join(folder, f"{_temp_prefix(name)}{os.urandom(6).hex()}{_temp_suffix(name, suffix)}")
+    )
 
 
 def _replace(tmp: Path, target: Path, chmod: bool = True) -> None:

@@ -328,14 +328,9 @@ static int hand_over(csv_stream *s, size_t need) {
     return ok;
 }
 
-static void stream_free(csv_stream *s) {
-    free(s->path);
-    free(s->header);
-    free(s->cols);
-    free(s->strides);
-    free(s->kinds);
-    free(s);
-}
+/* The table and what it holds, allocated as one block: the table, then the columns' pointers,
+   strides and kinds, the file's name and the header (one allocation to make and free, not six). */
+static void stream_free(csv_stream *s) { free(s); }
 
 /* The table of file path (create: a new file, else an existing one), header and columns; NULL
    when memory or a thread cannot be had.  desc: ncols, nrows, create, block_rows, then the
@@ -346,26 +341,27 @@ void *dmeda_csv_stream_open(const intptr_t *desc, const char *path, const char *
     size_t m = (size_t)(ncols > 0 ? ncols : 1); /* each part holds one entry at least */
     const char *const *cols = (const char *const *)(desc + 4);
     const intptr_t *strides = desc + 4 + m, *kinds = desc + 4 + 2 * m;
+    size_t path_len = strlen(path), parts = 3 * m * sizeof(intptr_t);
     csv_stream *s = NULL;
-    if (posix_memalign((void **)&s, CACHE_LINE, sizeof(csv_stream)) != 0) return NULL;
-    memset(s, 0, sizeof(csv_stream));
-    size_t n = (size_t)(ncols > 0 ? ncols : 1);
-    s->cols = malloc(n * sizeof(char *));
-    s->strides = malloc(n * sizeof(intptr_t));
-    s->kinds = malloc(n * sizeof(intptr_t));
-    s->path = strdup(path);
-    s->header = malloc((size_t)header_len + 1);
-    s->block_rows = block_rows > 0 ? block_rows : 1;
-    if (!s->cols || !s->strides || !s->kinds || !s->path || !s->header) {
-        stream_free(s);
+    if (header_len < 0 ||
+        posix_memalign((void **)&s, CACHE_LINE, sizeof(csv_stream) + parts + path_len + 1 + (size_t)header_len + 1) != 0)
         return NULL;
-    }
+    memset(s, 0, sizeof(csv_stream));
+    char *rest = (char *)s + sizeof(csv_stream); /* sizeof is a multiple of CACHE_LINE: aligned */
+    s->cols = (const char **)rest;
+    s->strides = (intptr_t *)(rest + m * sizeof(intptr_t));
+    s->kinds = (intptr_t *)(rest + 2 * m * sizeof(intptr_t));
+    s->path = rest + parts;
+    s->header = s->path + path_len + 1;
+    memcpy(s->path, path, path_len + 1);
+    memcpy(s->header, header, (size_t)header_len);
+    s->header[header_len] = 0;
+    s->block_rows = block_rows > 0 ? block_rows : 1;
     for (int c = 0; c < ncols; c++) {
         s->cols[c] = cols[c];
         s->strides[c] = strides[c];
         s->kinds[c] = kinds[c];
     }
-    memcpy(s->header, header, (size_t)header_len);
     s->header_len = header_len;
     s->create = create;
     s->ncols = ncols;
@@ -374,7 +370,7 @@ void *dmeda_csv_stream_open(const intptr_t *desc, const char *path, const char *
     s->pid = getpid();
     pthread_mutex_init(&s->mu, NULL);
     pthread_cond_init(&s->cv, NULL);
-    if (!hand_over(s, (size_t)s->block_rows * ((size_t)MAX_CELL_BYTES * n + 1) + 64)) {
+    if (!hand_over(s, (size_t)s->block_rows * ((size_t)MAX_CELL_BYTES * m + 1) + 64)) {
         pthread_mutex_destroy(&s->mu);
         pthread_cond_destroy(&s->cv);
         stream_free(s);
