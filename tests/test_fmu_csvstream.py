@@ -135,6 +135,8 @@ def test_a_table_longer_than_the_columns_or_shorter_than_said_ready_is_refused(t
     assert list(tmp_path.iterdir()) == []
     with pytest.raises(ValueError, match="CSV columns differ in length"):
         csvstream.CSVStream(tmp_path / "r.csv", {"a": np.zeros(3), "b": np.zeros(4)})
+    with pytest.raises(ValueError, match="CSV columns must be 1-D"):
+        csvstream.CSVStream(tmp_path / "r.csv", {"a": np.zeros(3), "b": np.zeros((3, 1))})
     assert list(tmp_path.iterdir()) == []
 
 
