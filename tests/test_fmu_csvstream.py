@@ -694,3 +694,72 @@ def test_rows_fewer_than_a_block_that_wait_are_written_before_the_close(tmp_path
     finally:
         stream.close(5000)
     assert (tmp_path / "run.csv").read_bytes() == csvwrite.csv_bytes(full)
+
+
+def test_a_committed_table_is_renamed_by_the_writer_while_the_caller_goes_on(tmp_path, writer):
+    """commit(): the compiled writer writes the rest, closes the file and renames it into place on
+    its own thread (the whole table is there before close); the other writers leave it all to
+    close(). Either way close() ends with the same bytes and nothing else in the folder."""
+    full = _numeric(700, seed=21)
+    path = tmp_path / "r.csv"
+    stream = csvstream.CSVStream(path, full)
+    stream.rows_ready(300)
+    stream.commit(700)
+    if writer == "compiled":
+        assert _within(10.0, path.exists) and path.read_bytes() == csvwrite.csv_bytes(full)
+    else:
+        time.sleep(0.05)
+        assert not path.exists()
+    stream.close(700)
+    assert path.read_bytes() == csvwrite.csv_bytes(full) and os.listdir(tmp_path) == ["r.csv"]
+    assert stream.stats["rows"] == 700 and stream.stats["bytes"] == len(csvwrite.csv_bytes(full))
+
+
+def test_a_commit_to_a_staged_output_is_left_to_its_transaction(tmp_path, writer):
+    """A declared output is renamed by its OutputFiles when the command succeeds, not by the writer."""
+    from dmeda_ctrl.io import OutputFiles
+
+    path, full = tmp_path / "r.csv", _numeric(200, seed=24)
+    with OutputFiles({"--csv": path}):
+        stream = csvstream.CSVStream(path, full)
+        stream.commit(200)
+        stream.close(200)
+        assert not path.exists()
+    assert path.read_bytes() == csvwrite.csv_bytes(full) and os.listdir(tmp_path) == ["r.csv"]
+
+
+def test_an_abort_after_the_commit_keeps_the_whole_table_and_a_failed_rename_names_the_users_file(tmp_path):
+    """The rename is the commit: an abort after it leaves the complete table. A folder put where
+    the file goes after the stream opened: the writer's rename fails, close() says so of the
+    user's path, the temporary goes and the folder is left as it was."""
+    from dmeda_ctrl.errors import OutputPathError
+
+    full = _numeric(500, seed=22)
+    path = tmp_path / "r.csv"
+    stream = csvstream.CSVStream(path, full)
+    stream.commit(500)
+    assert _within(10.0, path.exists)
+    stream.abort()
+    assert path.read_bytes() == csvwrite.csv_bytes(full) and os.listdir(tmp_path) == ["r.csv"]
+    folder = tmp_path / "taken.csv"
+    stream = csvstream.CSVStream(folder, full)
+    folder.mkdir()
+    (folder / "keep").write_text("the user's")
+    stream.commit(500)
+    with pytest.raises(OutputPathError, match=r"cannot write '.*taken\.csv': Is a directory"):
+        stream.close(500)
+    assert sorted(os.listdir(tmp_path)) == ["r.csv", "taken.csv"] and os.listdir(folder) == ["keep"]
+
+
+def test_a_close_after_a_commit_must_end_where_the_commit_did(tmp_path):
+    """close(30) after commit(40) is refused; the commit stands (its 40 rows are in place)."""
+    full = _numeric(50, seed=23)
+    path = tmp_path / "r.csv"
+    stream = csvstream.CSVStream(path, full)
+    stream.commit(40)
+    assert _within(10.0, path.exists)
+    with pytest.raises(ValueError, match="a table of 30 rows: 40 were committed, 50 at most"):
+        stream.close(30)
+    assert path.read_bytes() == csvwrite.csv_bytes({k: v[:40] for k, v in full.items()})
+    with pytest.raises(ValueError, match="the CSV stream is closed"):
+        stream.commit(40)

@@ -46,6 +46,7 @@ def test_peer_benchmark_states_why_libcosim_is_missing(monkeypatch, tmp_path):
         "csv_stream_fixed_fraction",
         "csv_stream_control_fraction",
         "csv_stream_control_fraction_range",
+        "csv_stream_result_added_ms",
     }
     lo, hi = row["csv_stream_added_wall_fraction_range"]
     assert row["csv_stream_pairs"] == 3 and lo <= row["csv_stream_added_wall_fraction"] <= hi
@@ -79,7 +80,8 @@ def test_stream_cost_splits_the_added_time_into_the_fixed_part_and_the_loops(mon
 
 def test_stream_cost_rotates_the_plain_streamed_and_control_runs(monkeypatch, tmp_path):
     """Each kind of run takes each place of a pair once in three pairs (the layout of memory
-    changes from run to run: a fixed order would favour one kind); the control is a plain run."""
+    changes from run to run: a fixed order would favour one kind); the control is a plain run,
+    and the run after the streamed one is a plain run that is not measured."""
     spec = _chain(monkeypatch)
     calls, real = [], peers.run_dmeda
 
@@ -89,6 +91,7 @@ def test_stream_cost_rotates_the_plain_streamed_and_control_runs(monkeypatch, tm
 
     monkeypatch.setattr(peers, "run_dmeda", run)
     rows = peers.stream_cost(spec, 0.01, 1e-3, tmp_path / "s.csv", pairs=3)
-    assert len(calls) == 9 and all(r["control_fraction"] > -1.0 for r in rows)
-    places = [[c is not None for c in calls[3 * i : 3 * i + 3]].index(True) for i in range(3)]
+    assert len(calls) == 12 and all(r["control_fraction"] > -1.0 for r in rows)
+    places = [[c is not None for c in calls[4 * i : 4 * i + 4]].index(True) for i in range(3)]
     assert sorted(places) == [0, 1, 2]  # the streamed run first, second and third once each
+    assert all(calls[4 * i + p + 1] is None for i, p in enumerate(places))  # a plain run after it

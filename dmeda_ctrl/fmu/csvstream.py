@@ -64,9 +64,9 @@ _DIRECT = (np.dtype(np.float64), np.dtype(np.int64))
 #: The compiled writer's three words at the start of its table (``c/csvstream.h``).
 _WORDS = ctypes.c_long * 3
 
-#: The compiled writer's facts (``dmeda_csv_stream_facts``: six), and the rows it took (the
-#: seventh, where ``dmeda_csv_stream_close`` stopped it).
-_FACTS = ctypes.c_long * 7
+#: The compiled writer's facts (``dmeda_csv_stream_facts``: seven), and the rows it took (the
+#: eighth, where ``dmeda_csv_stream_close`` stopped it).
+_FACTS = ctypes.c_long * 8
 
 #: Whether the writer may be the compiled one (the tests switch it off to run the Python writer).
 _C_WRITER = True
@@ -157,6 +157,7 @@ class CSVStream:
         # the compiled writer creates the file itself, off this thread's path (a staged output's
         # temporary exists: it is emptied, not created)
         create = not is_staged(path)
+        self._path, self._staged, self._committed = path, not create, -1
         self._target = atomic_path(path, create=not compiled)
         tmp = self._target.__enter__()
         self._tmp, self._fd = tmp, -1
@@ -220,6 +221,35 @@ class CSVStream:
         if error is not None:
             self._fail(error)
 
+    def commit(self, rows: int) -> None:
+        """End the table after *rows* rows and keep it, without waiting: :meth:`close` completes it.
+
+        The compiled writer formats what is left, closes the file and renames it into place on
+        its own thread while the caller goes on (a run builds its result meanwhile); the rename
+        is the commit: an :meth:`abort` after it leaves the whole table in place.  With the
+        Python writer, or a target staged by an :class:`~dmeda_ctrl.io.OutputFiles`
+        transaction, nothing happens here: :meth:`close` does it all.
+
+        Parameters
+        ----------
+        rows : int
+            Rows of the table (all final: at least those said ready, at most the columns' length).
+
+        Raises
+        ------
+        DivergenceError, OutputWriteError, OutputPathError
+            What stopped the writer already (the temporary is removed).
+        ValueError
+            As :meth:`close`.
+        """
+        rows = self._check_rows(rows)
+        if self._staged or not isinstance(self._writer, _CWriter) or self._committed >= 0:
+            return
+        self._committed = self._ready = rows
+        error = self._writer.commit(rows, os.fsencode(self._path))
+        if error is not None:
+            self._fail(error)
+
     def close(self, rows: int) -> None:
         """End the table after *rows* rows: format what the writer has not taken, rename into place.
 
@@ -236,13 +266,10 @@ class CSVStream:
         ValueError
             *rows* outside the ready rows and the columns' length.
         """
-        self._check_owner()
-        if self._closed:
-            raise ValueError("the CSV stream is closed")
-        if not self._ready <= rows <= self._n:
-            self.abort()
-            raise ValueError(f"a table of {rows} rows: {self._ready} are written, {self._n} at most")
-        began, rows = time.perf_counter(), int(rows)
+        began, rows = time.perf_counter(), self._check_rows(rows)
+        if self._committed >= 0:
+            self._close_committed(rows, began)
+            return
         try:  # the writer takes the first half of what is left, this thread the rest
             mid = self._writer.split(rows)
             late: DivergenceError | None = None
@@ -283,6 +310,43 @@ class CSVStream:
         self._target.__exit__(None, None, None)
         self.stats["bytes"] += self.stats.pop("writer_bytes")
         self.stats.update(rows=rows, tail_rows=rows - mid + max(0, mid - front_start))
+        self.stats["close_wait_seconds"] = time.perf_counter() - began
+
+    def _check_rows(self, rows: int) -> int:
+        """*rows* as an int, if this process's open stream can end there (else aborted, ValueError)."""
+        self._check_owner()
+        if self._closed:
+            raise ValueError("the CSV stream is closed")
+        rows = int(rows)
+        if not self._ready <= rows <= self._n or 0 <= self._committed != rows:
+            self.abort()
+            said = (
+                f"{self._committed} were committed" if self._committed >= 0 else f"{self._ready} are written"
+            )
+            raise ValueError(f"a table of {rows} rows: {said}, {self._n} at most")
+        return rows
+
+    def _close_committed(self, rows: int, began: float) -> None:
+        """Wait for the writer that :meth:`commit` left the rest and the rename to; what failed is raised."""
+        self._writer.stop()
+        error = self._writer.error()
+        if error is not None:
+            self._fail(error)  # it stopped before the rename: the temporary goes
+        self._closed = True
+        self.stats.update(self._writer.facts())
+        renamed, fd = self._writer.renamed(), self._writer.file(-1)
+        self._writer.release()
+        if renamed > 0:  # closing or renaming the file failed (an errno): the temporary goes
+            exc = OSError(renamed, os.strerror(renamed), os.fspath(self._tmp))
+            self._target.__exit__(OSError, exc, None)  # raises it as the user's file's
+            raise exc
+        if renamed == 0:
+            self._target.renamed()
+        elif fd >= 0:  # not renamed, no error (not reached): closed and renamed here
+            os.close(fd)
+        self._target.__exit__(None, None, None)
+        self.stats["bytes"] += self.stats.pop("writer_bytes")
+        self.stats.update(rows=rows, tail_rows=0)
         self.stats["close_wait_seconds"] = time.perf_counter() - began
 
     def abort(self) -> None:
@@ -374,6 +438,7 @@ class _CWriter:
         self._error: BaseException | None = None
         self._taken: int | None = None
         self._final: list[int] | None = None
+        self._target_name = b""
 
     def ready(self, rows: int) -> BaseException | None:
         """Rows ``0 .. rows-1`` are final; what stopped the writer, if it stopped.
@@ -393,8 +458,20 @@ class _CWriter:
         out = _FACTS()
         mid = int(self._lib.dmeda_csv_stream_close(self._h, rows, self._min_split, out))
         if mid == rows:
-            self._taken, self._final = int(out[6]), list(out[:6])
+            self._taken, self._final = int(out[7]), list(out[:7])
         return mid
+
+    def commit(self, rows: int, target: bytes) -> BaseException | None:
+        """The writer takes all up to *rows*, then closes the file and renames it onto *target*."""
+        self._target_name = target  # C keeps the pointer: kept here until the handle is freed
+        if self._lib.dmeda_csv_stream_commit(self._h, rows, target):
+            self._read_error()
+        return self._error
+
+    def renamed(self) -> int:
+        """How the commit's rename went, once stopped: 0 done, an errno (closing or renaming
+        failed), -1 not done."""
+        return self._facts()[6] if self._h is not None else -1
 
     def stop(self, now: bool = False) -> int:
         if self._h is not None and self._taken is None:
@@ -408,8 +485,8 @@ class _CWriter:
         out = _FACTS()
         self._lib.dmeda_csv_stream_facts(self._h, out)
         if self._taken is not None:
-            self._final = list(out[:6])
-        return list(out[:6])
+            self._final = list(out[:7])
+        return list(out[:7])
 
     def file(self, fd: int) -> int:
         """The descriptor of the file the writer opened (-1: none), once it is stopped."""
@@ -435,7 +512,7 @@ class _CWriter:
             self._error = OSError(err, os.strerror(err), self._path)
 
     def facts(self) -> dict[str, Any]:
-        _, _, written, batches, cpu_ns, _ = self._facts()
+        _, _, written, batches, cpu_ns, *_ = self._facts()
         return {
             "writer": "compiled",
             "writer_bytes": written,

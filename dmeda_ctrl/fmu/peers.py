@@ -84,7 +84,7 @@ def run_dmeda(
     dict
         ``cpu_seconds``, ``wall_seconds`` (the stepping loop; CPU of all threads),
         ``run_cpu_seconds``, ``run_wall_seconds`` (the whole :meth:`System.run`, the CSV's
-        rename included), ``steps``, ``values`` (connected sources' histories); with *csv*
+        rename included), ``result_seconds`` (building the result after the loop), ``steps``, ``values`` (connected sources' histories); with *csv*
         ``csv_cpu_seconds``, ``csv_columns`` and ``csv_rows``; with *stream* ``stream``
         (the writer's facts, ``meta["csv"]``).
     """
@@ -99,6 +99,7 @@ def run_dmeda(
         "wall_seconds": res.meta["loop_seconds"],
         "run_cpu_seconds": run_cpu,
         "run_wall_seconds": run_wall,
+        "result_seconds": res.meta["result_seconds"],
         "steps": res.meta["steps"],
         "values": {n: res.outputs[n] for n in sources},
     }
@@ -125,12 +126,16 @@ def stream_cost(
     more without a result file: the control (the third run against the first: two runs of the
     same kind), in an order that rotates from one pair to the next, so that each kind takes
     each place equally.  The time the CSV adds is the streamed run's stepping loop over the
-    plain one's, plus the stream's opening (the temporary, the header, the writer's start)
-    and its closing (the rows left, the rename): everything between the FMUs' set-up and the
-    renamed file that the CSV costs, without the set-up's own scatter (instantiating the FMUs
+    plain one's, plus the stream's opening (the temporary, the header, the writer's start),
+    its closing (the commit that leaves the rows left and the rename to the writer, and the wait
+    for it) and what building the result took longer than in the plain run (the writer ends
+    the file meanwhile): everything between the FMUs' set-up and the renamed file that the CSV
+    costs, without the set-up's own scatter (instantiating the FMUs
     varies by more than the loop takes).  Two loops of the same kind differ too, from one run
     to the next (:data:`STREAM_PAIRS_PER_ROUND`; the control measures it), so the figures are
-    medians over many pairs.  The CSV is removed before each
+    medians over many pairs.  The run right after a streamed one is some per cent slower
+    (whatever follows: a plain run as much as another streamed one), so neither plain run
+    follows it: a run that is not measured does.  The CSV is removed before each
     pair: replacing an existing file by a rename makes ext4 write the new one out first
     (``auto_da_alloc``), milliseconds that any writer of that file pays.
 
@@ -148,8 +153,8 @@ def stream_cost(
     -------
     list of dict
         Per pair: ``added_wall_fraction`` (the wall time the CSV adds, as above, over the plain
-        loop's), ``fixed_fraction`` (its opening and closing alone over the plain loop: the
-        part that does not depend on how the second core shares the machine),
+        loop's), ``fixed_fraction`` (its opening, closing and the result's extra time alone over
+        the plain loop: the part outside the loop), ``result_added_ms`` (that extra time),
         ``loop_slowdown_fraction`` (the streamed loop over the plain one, minus 1),
         ``control_fraction`` (the control's loop over the plain one, minus 1: what the same
         comparison gives with no CSV at all),
@@ -171,15 +176,19 @@ def stream_cost(
         runs = {}
         for kind in order[i % 3 :] + order[: i % 3]:
             runs[kind] = run_dmeda(spec, duration, step, stream=csv if kind == "streamed" else None)
+            if kind == "streamed":  # a run after it, not measured: the next run is slower (below)
+                run_dmeda(spec, duration, step)
         plain, streamed = runs["plain"], runs["streamed"]
         facts, loop = streamed["stream"], plain["wall_seconds"]
-        fixed = facts["open_seconds"] + facts["close_seconds"]
+        result_added = streamed["result_seconds"] - plain["result_seconds"]
+        fixed = facts["open_seconds"] + facts["close_seconds"] + result_added
         out.append(
             {
                 "added_wall_fraction": (streamed["wall_seconds"] - loop + fixed) / loop,
                 "fixed_fraction": fixed / loop,
                 "loop_slowdown_fraction": streamed["wall_seconds"] / loop - 1.0,
                 "control_fraction": runs["control"]["wall_seconds"] / loop - 1.0,
+                "result_added_ms": 1e3 * result_added,
                 "open_ms": 1e3 * facts["open_seconds"],
                 "close_ms": 1e3 * facts["close_seconds"],
                 "tail_rows": float(facts["tail_rows"]),

@@ -95,14 +95,19 @@ def run_system(
                 raise
             stopped = {"kind": stop.kind, "instance": stop.instance, "t": stop.t, "message": str(stop)}
             loop_s = time.perf_counter() - wall
+        committing = time.perf_counter()
+        if stream is not None and not _discarded(stopped):
+            stream.commit(k_done + 1)  # the writer ends the file while the result is built
+        commit_s = time.perf_counter() - committing
         result = build_result(plan, recs, k_done, stopped, loop_s, time.perf_counter() - wall)
+        result.meta["result_seconds"] = time.perf_counter() - committing - commit_s
         result.meta["loop_cpu_seconds"] = time.process_time() - cpu
         if csv is not None:
             closing = time.perf_counter()
             facts = _finish_csv(csv, stream, result)
             stream = None
             if facts["streamed"] and facts["written"]:  # the runner's share included: the columns, the facts
-                facts.update(open_seconds=open_s, close_seconds=time.perf_counter() - closing)
+                facts.update(open_seconds=open_s, close_seconds=commit_s + time.perf_counter() - closing)
             result.meta["csv"] = facts
             result.meta["wall_seconds"] = time.perf_counter() - wall
     finally:
@@ -131,12 +136,16 @@ def _open_stream(csv: str | os.PathLike[str], plan: RunPlan, recs: list[Any]) ->
     return CSVStream(csv, columns)
 
 
+def _discarded(stopped: dict[str, Any] | None) -> bool:
+    """Whether a run that ended so writes no result file (an FMU discarded its last step)."""
+    return stopped is not None and stopped["kind"] == "discard"
+
+
 def _finish_csv(
     csv: str | os.PathLike[str], stream: CSVStream | None, result: SystemResult
 ) -> dict[str, Any]:
     """Close the stream (or write after the run); a discarded run writes nothing. Its facts."""
-    discarded = result.stopped is not None and result.stopped["kind"] == "discard"
-    if discarded:
+    if _discarded(result.stopped):
         if stream is not None:
             stream.abort()
         return {"path": os.fspath(csv), "written": False, "streamed": stream is not None}

@@ -350,6 +350,7 @@ class _AtomicPath:
         self._created: list[Path] = []
         self._tmp, self._owner = self._target, -1
         self._open = False  # entered, not exited, not staged: the temporary is this block's
+        self._renamed = False  # the block renamed the temporary onto the target itself
 
     def __enter__(self) -> Path:
         txn = _TRANSACTION.get()
@@ -367,7 +368,8 @@ class _AtomicPath:
         self._open, done, another = False, False, False
         try:
             if exc is None:
-                _replace(self._tmp, self._target, chmod=self._create)  # else the block made it 0o666
+                if not self._renamed:
+                    _replace(self._tmp, self._target, chmod=self._create)  # else the block made it 0o666
                 done = True
             elif isinstance(exc, OSError) and _names_temp(exc, [self._tmp]):
                 # the block's exclusive creation of the temporary failed: what has its name is not ours
@@ -377,6 +379,12 @@ class _AtomicPath:
             if not done:
                 self._discard(keep=another)
         return False
+
+    def renamed(self) -> None:
+        """The block has renamed its temporary onto the target itself (a writer thread that
+        ends the file while its caller goes on): leaving the block without an error renames
+        nothing; with one, it removes what is left of the temporary, as always."""
+        self._renamed = True
 
     def __del__(self) -> None:
         if getattr(self, "_open", False):  # entered and dropped unexited

@@ -68,6 +68,8 @@ typedef struct {
     long taken;              /* the writer's (read by the others under mu) */
     int closer_sleeps;
     long bad, bytes, batches, cpu_ns;
+    const char *target; /* dmeda_csv_stream_commit's: renamed onto when all is written (the caller's) */
+    long renamed;       /* -1: not renamed; 0: renamed onto target; an errno: closing or renaming failed */
 } csv_stream;
 
 _Static_assert(offsetof(csv_stream, ready) == 0 && offsetof(csv_stream, err) == 2 * sizeof(long),
@@ -229,6 +231,17 @@ static void stream_work(csv_stream *s, char *buf) {
         }
         if (s->err) break;
     }
+    if (!s->err && !skip && s->target && s->finish && !s->stop && s->taken >= s->limit) {
+        /* committed and all written: close the file and rename it into place here, while the
+           producer goes on (not under mu: the others never wait for a system call) */
+        const char *target = s->target;
+        pthread_mutex_unlock(&s->mu);
+        int done = close(fd) == 0 ? 0 : (errno ? errno : EIO); /* closed even when it fails */
+        if (!done && rename(s->path, target) != 0) done = errno ? errno : EIO;
+        pthread_mutex_lock(&s->mu);
+        s->fd = -1;
+        s->renamed = done;
+    }
     if (timed && clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t1) == 0)
         s->cpu_ns = (long)(t1.tv_sec - t0.tv_sec) * 1000000000L + (t1.tv_nsec - t0.tv_nsec);
     STORE(s->stop, 1);
@@ -366,6 +379,7 @@ void *dmeda_csv_stream_open(const intptr_t *desc, const char *path, const char *
     s->create = create;
     s->ncols = ncols;
     s->fd = -1;
+    s->renamed = -1;
     s->limit = nrows;
     s->pid = getpid();
     pthread_mutex_init(&s->mu, NULL);
@@ -407,6 +421,23 @@ long dmeda_csv_stream_split(void *h, long rows, long min_split) {
     return mid;
 }
 
+/* The table ends after rows rows (all final) and is kept: the writer takes what is left, then
+   closes the file and renames it onto target (kept by the caller until the table is freed), on
+   its own thread; dmeda_csv_stream_stop (not now) waits for that, and the facts say how the
+   rename went.  Returns the error state (0: none). */
+long dmeda_csv_stream_commit(void *h, long rows, const char *target) {
+    csv_stream *s = h;
+    pthread_mutex_lock(&s->mu);
+    s->target = target;
+    if (rows > s->ready) STORE(s->ready, rows);
+    if (rows < s->limit) STORE(s->limit, rows);
+    STORE(s->finish, 1);
+    if (s->writer_sleeps) pthread_cond_signal(&s->cv);
+    long err = s->err;
+    pthread_mutex_unlock(&s->mu);
+    return err;
+}
+
 /* Take no new block (unless a split left it all and not now: then none beyond the limit) and
    wait until the writer has left the table.  Returns the rows it took. */
 long dmeda_csv_stream_stop(void *h, int now) {
@@ -432,7 +463,8 @@ long dmeda_csv_stream_stop(void *h, int now) {
 }
 
 /* err, bad, bytes (the header's included), batches, writer CPU [ns], the file's descriptor (-1:
-   not open) (after the stop) into out[0..5]. */
+   not open, or closed by the commit), the commit's rename (-1: none; 0: done; an errno) (after
+   the stop) into out[0..6]. */
 void dmeda_csv_stream_facts(void *h, long *out) {
     csv_stream *s = h;
     pthread_mutex_lock(&s->mu);
@@ -442,16 +474,17 @@ void dmeda_csv_stream_facts(void *h, long *out) {
     out[3] = s->batches;
     out[4] = s->cpu_ns;
     out[5] = s->fd;
+    out[6] = s->renamed;
     pthread_mutex_unlock(&s->mu);
 }
 
 /* The end of the table after rows rows: as dmeda_csv_stream_split; if that leaves the writer all
    that is left, also as dmeda_csv_stream_stop (not now) and dmeda_csv_stream_facts, the rows
-   taken in out[6] (one call, where the caller has nothing to format).  Returns the split. */
+   taken in out[7] (one call, where the caller has nothing to format).  Returns the split. */
 long dmeda_csv_stream_close(void *h, long rows, long min_split, long *out) {
     long mid = dmeda_csv_stream_split(h, rows, min_split);
     if (mid == rows) {
-        out[6] = dmeda_csv_stream_stop(h, 0);
+        out[7] = dmeda_csv_stream_stop(h, 0);
         dmeda_csv_stream_facts(h, out);
     }
     return mid;
