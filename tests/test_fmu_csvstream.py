@@ -763,3 +763,16 @@ def test_a_close_after_a_commit_must_end_where_the_commit_did(tmp_path):
     assert path.read_bytes() == csvwrite.csv_bytes({k: v[:40] for k, v in full.items()})
     with pytest.raises(ValueError, match="the CSV stream is closed"):
         stream.commit(40)
+
+
+def test_a_commit_with_much_left_splits_it_and_close_renames(tmp_path):
+    """Nothing said ready before the commit of 9000 rows: the writer begins the first half, close()
+    formats the rest and renames the file (nothing is in place before it); the same bytes."""
+    full = _numeric(9000, seed=25)
+    path = tmp_path / "r.csv"
+    stream = csvstream.CSVStream(path, full)
+    stream.commit(9000)
+    assert 0 < stream._mid < 9000 and not path.exists()
+    stream.close(9000)
+    assert path.read_bytes() == csvwrite.csv_bytes(full) and os.listdir(tmp_path) == ["r.csv"]
+    assert stream.stats["tail_rows"] >= 9000 - stream._mid

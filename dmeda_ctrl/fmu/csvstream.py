@@ -10,8 +10,10 @@ GIL the stepping loop needs between its chunks.  Those threads are pooled (a clo
 thread waits for the next one) and spin a while before they sleep, so neither a table nor a
 block of rows costs a thread's start or a wake-up between CPUs; rows are handed over by
 storing their count in a word of the writer's table, which it spins on (no foreign call,
-unless it sleeps or has stopped).  Otherwise the writer is a
-Python thread around the same formatter (or the ``repr`` fallback).
+unless it sleeps or has stopped).  :meth:`CSVStream.commit` leaves that thread the last rows
+and the end of the file (closing it, renaming it into place) while the caller goes on: a run
+builds its result meanwhile, and :meth:`CSVStream.close` only waits for what is not done.
+Otherwise the writer is a Python thread around the same formatter (or the ``repr`` fallback).
 
 A process forked while a stream is open leaves it alone: there, dropping or aborting it
 neither removes the parent's temporary nor waits for the parent's writer, and saying rows
@@ -157,7 +159,7 @@ class CSVStream:
         # the compiled writer creates the file itself, off this thread's path (a staged output's
         # temporary exists: it is emptied, not created)
         create = not is_staged(path)
-        self._path, self._staged, self._committed = path, not create, -1
+        self._path, self._staged, self._committed, self._mid = path, not create, -1, -1
         self._target = atomic_path(path, create=not compiled)
         tmp = self._target.__enter__()
         self._tmp, self._fd = tmp, -1
@@ -226,7 +228,9 @@ class CSVStream:
 
         The compiled writer formats what is left, closes the file and renames it into place on
         its own thread while the caller goes on (a run builds its result meanwhile); the rename
-        is the commit: an :meth:`abort` after it leaves the whole table in place.  With the
+        is the commit: an :meth:`abort` after it leaves the whole table in place.  When much is
+        left (as :meth:`close` splits it), the writer begins the first half now and
+        :meth:`close` formats the rest and renames the file.  With the
         Python writer, or a target staged by an :class:`~dmeda_ctrl.io.OutputFiles`
         transaction, nothing happens here: :meth:`close` does it all.
 
@@ -246,7 +250,8 @@ class CSVStream:
         if self._staged or not isinstance(self._writer, _CWriter) or self._committed >= 0:
             return
         self._committed = self._ready = rows
-        error = self._writer.commit(rows, os.fsencode(self._path))
+        self._mid = self._writer.commit(rows, os.fsencode(self._path))
+        error = self._writer.error_now()
         if error is not None:
             self._fail(error)
 
@@ -267,11 +272,11 @@ class CSVStream:
             *rows* outside the ready rows and the columns' length.
         """
         began, rows = time.perf_counter(), self._check_rows(rows)
-        if self._committed >= 0:
+        if self._committed >= 0 and self._mid == rows:
             self._close_committed(rows, began)
             return
-        try:  # the writer takes the first half of what is left, this thread the rest
-            mid = self._writer.split(rows)
+        try:  # the writer takes the first half of what is left (split at the commit, if any), this thread the rest
+            mid = self._mid if self._committed >= 0 else self._writer.split(rows)
             late: DivergenceError | None = None
             try:
                 tail = self._text(mid, rows, 0)
@@ -461,10 +466,15 @@ class _CWriter:
             self._taken, self._final = int(out[7]), list(out[:7])
         return mid
 
-    def commit(self, rows: int, target: bytes) -> BaseException | None:
-        """The writer takes all up to *rows*, then closes the file and renames it onto *target*."""
+    def commit(self, rows: int, target: bytes) -> int:
+        """The writer takes all up to *rows*, then closes the file and renames it onto *target*
+        (returns *rows*), or, if much is left, the first half of it (returns the middle row)."""
         self._target_name = target  # C keeps the pointer: kept here until the handle is freed
-        if self._lib.dmeda_csv_stream_commit(self._h, rows, target):
+        return int(self._lib.dmeda_csv_stream_commit(self._h, rows, self._min_split, target))
+
+    def error_now(self) -> BaseException | None:
+        """What stopped the writer so far (its error word, read with no call unless it is set)."""
+        if self._error is None and self._words[2]:
             self._read_error()
         return self._error
 

@@ -98,7 +98,7 @@ def _library() -> Any:
         "dmeda_csv_rows": ([ctypes.c_int, lg, lg, vp, vp, vp, vp, ctypes.POINTER(lg)], lg),
         "dmeda_csv_stream_open": ([vp, ctypes.c_char_p, ctypes.c_char_p, lg], vp),
         "dmeda_csv_stream_close": ([vp, lg, lg, ctypes.POINTER(lg)], lg),
-        "dmeda_csv_stream_commit": ([vp, lg, ctypes.c_char_p], lg),
+        "dmeda_csv_stream_commit": ([vp, lg, lg, ctypes.c_char_p], lg),
         "dmeda_csv_stream_ready": ([vp, lg], lg),
         "dmeda_csv_stream_stop": ([vp, ctypes.c_int], lg),
         "dmeda_csv_stream_facts": ([vp, ctypes.POINTER(lg)], None),

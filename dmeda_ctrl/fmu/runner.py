@@ -59,7 +59,9 @@ def run_system(
     csv : path, optional
         A ``.csv`` file written while stepping (:class:`~dmeda_ctrl.fmu.csvstream.CSVStream`,
         fed after each checked chunk of steps), renamed into place when the run ends complete
-        or terminated by an FMU, removed when it diverges, raises or ends by a discarded step.
+        or terminated by an FMU (committed as the loop ends: the writer thread writes the last
+        rows and renames the file while the result is built), removed when it diverges, raises
+        in the loop or ends by a discarded step.
 
     Returns
     -------

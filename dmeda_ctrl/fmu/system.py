@@ -470,8 +470,9 @@ class System:
             Write :meth:`SystemResult.columns` to this ``.csv`` file while stepping: each
             checked chunk of recorded rows is formatted by a writer thread (on a second core,
             beside the stepping) into a temporary file, renamed into place when the run ends
-            complete or terminated by an FMU; the same text as :meth:`SystemResult.to_csv`.
-            A divergence, an exception or a discarded step leaves no file.  Facts in
+            complete or terminated by an FMU (the writer renames it as the result is built);
+            the same text as :meth:`SystemResult.to_csv`.  A divergence, an exception while
+            stepping or a discarded step leaves no file.  Facts in
             ``meta["csv"]``; the writer thread's CPU time counts in ``meta["loop_cpu_seconds"]``
             (the process's).
 

@@ -8,7 +8,10 @@
  * no Python and no GIL, so the stepping loop is never kept waiting by it.  A non-finite value
  * or a failed write stops it before anything of that block is written; the state says which
  * (dmeda_csv_stream_facts).  dmeda_csv_stream_stop makes it take no new block and waits until
- * it has left the table.
+ * it has left the table.  dmeda_csv_stream_commit ends the table where the producer says and,
+ * when little is left, leaves the writer the rest and the end of the file: it writes what is
+ * left, closes the file and renames it into place, while the producer goes on (stop then
+ * waits for that); more is split as dmeda_csv_stream_split does, the writer's half begun.
  *
  * The threads outlive their tables: a thread whose table is done parks (at most MAX_PARKED
  * wait, but one taken for a table it could not serve goes back; more end) and the next
@@ -421,21 +424,27 @@ long dmeda_csv_stream_split(void *h, long rows, long min_split) {
     return mid;
 }
 
-/* The table ends after rows rows (all final) and is kept: the writer takes what is left, then
-   closes the file and renames it onto target (kept by the caller until the table is freed), on
-   its own thread; dmeda_csv_stream_stop (not now) waits for that, and the facts say how the
-   rename went.  Returns the error state (0: none). */
-long dmeda_csv_stream_commit(void *h, long rows, const char *target) {
+/* The table ends after rows rows (all final) and is kept.  If fewer than min_split of them are
+   left, the writer takes them all, then closes the file and renames it onto target (kept by the
+   caller until the table is freed), on its own thread: dmeda_csv_stream_stop (not now) waits
+   for that, and the facts say how the rename went.  Otherwise it is dmeda_csv_stream_split:
+   the writer takes the first half (begun now, while the caller goes on), the caller formats the
+   rest and renames the file.  Returns the first row the writer will not take (rows: it takes
+   all and renames). */
+long dmeda_csv_stream_commit(void *h, long rows, long min_split, const char *target) {
     csv_stream *s = h;
     pthread_mutex_lock(&s->mu);
-    s->target = target;
-    if (rows > s->ready) STORE(s->ready, rows);
-    if (rows < s->limit) STORE(s->limit, rows);
-    STORE(s->finish, 1);
+    long start = s->taken;
+    long mid = rows - start >= min_split ? start + (rows - start) / 2 : rows;
+    if (mid > s->ready) STORE(s->ready, mid);
+    if (mid < s->limit) STORE(s->limit, mid);
+    if (mid == rows) {
+        s->target = target;
+        STORE(s->finish, 1);
+    }
     if (s->writer_sleeps) pthread_cond_signal(&s->cv);
-    long err = s->err;
     pthread_mutex_unlock(&s->mu);
-    return err;
+    return mid;
 }
 
 /* Take no new block (unless a split left it all and not now: then none beyond the limit) and
