@@ -15,7 +15,9 @@ Everything the toolbox caches at run time lives in subfolders of :func:`cache_ro
     the Modelica Reference FMUs built for the co-simulation tests and benchmarks;
 ``fmu-helpers``
     the co-simulation's compiled C helpers (the stepping loop, the CSV formatter:
-    :mod:`dmeda_ctrl.fmu.helper_cache`), named ``<helper>_<24 hex digits>.so``.
+    :mod:`dmeda_ctrl.fmu.helper_cache`), named ``<helper>_<24 hex digits>.so``; capped like
+    ``casadi`` (each folder at ``$DMEDA_CACHE_MAX_BYTES``): a new compiler, compiler flags or
+    toolbox version adds entries, never replaces them.
 
 The root is ``$DMEDA_CACHE_DIR`` if set (it must be a folder, or not exist yet), else
 ``$XDG_CACHE_HOME/dmeda_ctrl``, else ``~/.cache/dmeda_ctrl``, else (no home, or one that
@@ -72,10 +74,10 @@ __all__ = [
 
 #: The subfolders of the cache root, one per kind of cached artefact.
 CACHE_KINDS: tuple[str, ...] = ("casadi", "numba", "reference-fmus", "fmu-helpers")
-#: Default cap of the ``casadi`` folder (``$DMEDA_CACHE_MAX_BYTES`` overrides it).
+#: Default cap of each capped folder (``$DMEDA_CACHE_MAX_BYTES`` overrides it).
 DEFAULT_MAX_BYTES = 500 * 2**20
 #: Kinds whose size is capped by :func:`enforce_size_limit`.
-CAPPED_KINDS: tuple[str, ...] = ("casadi",)
+CAPPED_KINDS: tuple[str, ...] = ("casadi", "fmu-helpers")
 
 _TAG_NAME = "CACHEDIR.TAG"
 _TAG = (
@@ -334,7 +336,7 @@ def enforce_size_limit(
     Parameters
     ----------
     kind : str
-        A capped kind (``"casadi"``).
+        A capped kind (:data:`CAPPED_KINDS`).
     max_bytes : int, optional
         The cap; default :func:`cache_max_bytes`.
     keep : iterable of path-like

@@ -16,6 +16,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import pytest
@@ -58,11 +59,12 @@ def test_helper_cache_a_new_process_loads_the_entry_without_compiling(monkeypatc
     entry = folder / helper_cache.entry_name(os.environ["CC"], "cloop.c")
     assert not isinstance(lib, str) and lib._name == str(entry) and hasattr(lib, "dmeda_cloop_run")
     assert _compilations(log) == 1 and _entries(folder) == [entry.name]
-    mtime = entry.stat().st_mtime_ns
+    inode, data = entry.stat().st_ino, entry.read_bytes()
     done = subprocess.run([sys.executable, "-c", _LOAD_LOOP], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == str(entry)
-    assert _compilations(log) == 1 and entry.stat().st_mtime_ns == mtime  # not compiled, not rewritten
+    assert _compilations(log) == 1 and entry.stat().st_ino == inode  # not compiled, not replaced
+    assert entry.read_bytes() == data
     assert not [p for p in folder.iterdir() if p.name.startswith(".build_")]
 
 
@@ -290,3 +292,44 @@ def test_helper_cache_rebuilds_a_truncated_entry_instead_of_crashing(monkeypatch
     struct.pack_into("<HH", bad, 54, 1, 1)
     (tmp_path / "bad.so").write_bytes(bytes(bad))
     assert helper_cache._truncated(tmp_path / "bad.so")
+
+
+def test_helper_cache_is_capped_least_recently_used_first(monkeypatch, tmp_path, cache_root):
+    """A new entry evicts the least recently used entries beyond $DMEDA_CACHE_MAX_BYTES (a load
+    marks an entry used); a file not named as the toolbox names its entries stays."""
+    cc = str(_logging_compiler(tmp_path, monkeypatch).parent / "cc-wrapper")
+    folder = cache_root / helper_cache.CACHE_KIND
+    folder.mkdir(parents=True)
+
+    def entry(stem: str, digit: str, age: float) -> Path:
+        path = folder / f"{stem}_{digit * 24}.so"
+        path.write_bytes(b"\0" * 300_000)
+        os.utime(path, (time.time() - age, time.time() - age))
+        return path
+
+    oldest, used, other = entry("cloop", "a", 7200), entry("csvfmt", "b", 3600), folder / "mine.so"
+    other.write_bytes(b"\0" * 300_000)
+    os.utime(other, (time.time() - 9999, time.time() - 9999))
+    os.utime(used, None)  # as a load does (below, for a real entry)
+    monkeypatch.setenv("DMEDA_CACHE_MAX_BYTES", "500000")  # two fakes and the new entry do not fit
+    lib = helper_cache.load_helper(cc, "cloop.c", "the loop")
+    new = folder / helper_cache.entry_name(cc, "cloop.c")
+    assert not isinstance(lib, str) and new.stat().st_size < 200_000
+    assert sorted(p.name for p in folder.iterdir() if p.suffix == ".so") == sorted(
+        [used.name, new.name, other.name]
+    )
+    assert not oldest.exists()
+    os.utime(new, (time.time() - 86400, time.time() - 86400))
+    again = helper_cache.load_helper(cc, "cloop.c", "the loop")  # a hit: marked used
+    assert not isinstance(again, str) and time.time() - new.stat().st_mtime < 600
+
+
+def test_helper_cache_an_invalid_cap_is_an_error_naming_it(monkeypatch, tmp_path, cache_root):
+    """Not a reason to compile into a temporary folder: the same error as the CasADi cache's."""
+    from dmeda_ctrl.errors import ConfigError
+
+    cc = str(_logging_compiler(tmp_path, monkeypatch).parent / "cc-wrapper")
+    monkeypatch.setenv("DMEDA_CACHE_MAX_BYTES", "lots")
+    with pytest.raises(ConfigError, match="DMEDA_CACHE_MAX_BYTES must be an integer number of bytes"):
+        helper_cache.load_helper(cc, "cloop.c", "the loop")
+    assert not (cache_root / helper_cache.CACHE_KIND).exists()

@@ -19,7 +19,11 @@ ever loads a half-written file (the library is flushed to disk before it is rena
 builders of one entry both end with a valid library.  An entry that cannot be loaded
 (corrupt) is rebuilt over, and so is an ELF file shorter than its headers say (truncated: the
 loader would map it and the process die of SIGBUS, so it is not loaded).  Only the toolbox's own
-names are ever replaced or removed (``dmeda cache clear --kind fmu-helpers``).
+names are ever replaced or removed (``dmeda cache clear --kind fmu-helpers``).  The folder is
+capped at ``$DMEDA_CACHE_MAX_BYTES`` (:func:`dmeda_ctrl.cache.enforce_size_limit`, like the
+CasADi libraries): a new entry evicts the least recently used ones beyond it (a load marks an
+entry used); an invalid cap is an error (:class:`~dmeda_ctrl.errors.ConfigError`), not a reason
+to compile elsewhere.
 
 ``DMEDA_FMU_HELPER_CACHE=0`` switches the cache off; then, as when the cache folder cannot be
 created or written (a read-only home, a bad ``$DMEDA_CACHE_DIR``) or a library just built
@@ -30,6 +34,7 @@ into a temporary folder removed when the process exits (a debug-level log record
 from __future__ import annotations
 
 import atexit
+import contextlib
 import ctypes
 import functools
 import hashlib
@@ -294,6 +299,7 @@ def _build_entry(cc: str, source: str, what: str, target: Path, headers: Mapping
 
 def _cached(cc: str, source: str, what: str, headers: Mapping[str, str]) -> Any:
     """The library from the cache (built into it when missing or unloadable), or why not."""
+    cache.cache_max_bytes()  # an invalid cap raises here, naming the variable
     try:
         target = cache.cache_dir(CACHE_KIND) / entry_name(cc, source, headers)
     except (ConfigError, OSError) as exc:
@@ -303,9 +309,12 @@ def _cached(cc: str, source: str, what: str, headers: Mapping[str, str]) -> Any:
         _LOG.debug("cached %s is shorter than its ELF headers say: rebuilding it", target)
     elif target.is_file():
         try:
-            return ctypes.CDLL(str(target))
+            lib = ctypes.CDLL(str(target))
         except OSError as exc:  # corrupt: rebuilt over
             _LOG.debug("cached %s cannot be loaded (%s): rebuilding it", target, exc)
+        else:
+            cache.touch(target)  # the size cap evicts the least recently used first
+            return lib
     try:
         error = _build_entry(cc, source, what, target, headers)
     except _Unwritable as exc:
@@ -315,6 +324,8 @@ def _cached(cc: str, source: str, what: str, headers: Mapping[str, str]) -> Any:
         return _temporary(cc, source, what, headers)
     if error is not None:
         return error
+    with contextlib.suppress(OSError):  # a cap that cannot be kept now is kept at the next build
+        cache.enforce_size_limit(CACHE_KIND, keep=[target])
     lib = _load(target, what)
     if isinstance(lib, str):  # built, but no library loads from there (a cache on a noexec mount)
         _LOG.debug("%s: compiling into a temporary folder", lib)
