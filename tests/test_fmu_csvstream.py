@@ -776,3 +776,21 @@ def test_a_commit_with_much_left_splits_it_and_close_renames(tmp_path):
     stream.close(9000)
     assert path.read_bytes() == csvwrite.csv_bytes(full) and os.listdir(tmp_path) == ["r.csv"]
     assert stream.stats["tail_rows"] >= 9000 - stream._mid
+
+
+def test_an_interrupt_as_the_compiled_writer_starts_leaks_no_writer_and_no_file(tmp_path, monkeypatch):
+    """A KeyboardInterrupt right after the C open returns (before its handle is kept): the writer
+    is stopped and freed (it would have created the file later) and the temporary is gone."""
+    freed = _count_frees(monkeypatch)
+
+    class Interrupted:
+        @staticmethod
+        def from_address(address):
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(csvstream, "_WORDS", Interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        csvstream.CSVStream(tmp_path / "run.csv", {"time": np.zeros(300)})
+    assert len(freed) == 1 and freed[0]
+    time.sleep(0.05)
+    assert list(tmp_path.iterdir()) == []

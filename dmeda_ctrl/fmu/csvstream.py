@@ -434,16 +434,31 @@ class _CWriter:
         per_block = max(1, block_bytes // (csvwrite.MAX_CELL * len(stream.names) + 1))
         lead = (len(stream.names), stream._n, int(create), per_block)
         desc, self._desc = csvwrite.column_table(stream._columns, lead)  # kept: C reads the pointers
-        handle = lib.dmeda_csv_stream_open(desc, name, header, len(header))
-        if not handle:
-            raise MemoryError("the CSV writer thread could not be started (memory or threads)")
-        self._h: int | None = handle
-        # at the handle: ready (stored here, no call), the writer asleep, its error (either set: a call)
-        self._words: Any = _WORDS.from_address(handle)
+        self._h: int | None = None
         self._error: BaseException | None = None
         self._taken: int | None = None
         self._final: list[int] | None = None
         self._target_name = b""
+        # C stores the handle here too: an interrupt (KeyboardInterrupt) as the call returns,
+        # before its result is assigned, cannot leak a writer that would create the file later
+        box = ctypes.c_void_p()
+        try:
+            lib.dmeda_csv_stream_open(desc, name, header, len(header), ctypes.byref(box))
+            if not box.value:
+                raise MemoryError("the CSV writer thread could not be started (memory or threads)")
+            # at the handle: ready (stored here, no call), the writer asleep, its error (either set: a call)
+            self._words: Any = _WORDS.from_address(box.value)
+            self._h = box.value
+        except BaseException:
+            if box.value:  # stopped (it creates no file after this), its file closed, freed
+                self._h, self._taken = box.value, None
+                self.stop(now=True)
+                fd = self._facts()[5]
+                if fd >= 0:
+                    os.close(fd)
+                lib.dmeda_csv_stream_free(box.value)
+                self._h = None
+            raise
 
     def ready(self, rows: int) -> BaseException | None:
         """Rows ``0 .. rows-1`` are final; what stopped the writer, if it stopped.

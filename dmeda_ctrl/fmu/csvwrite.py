@@ -96,7 +96,7 @@ def _library() -> Any:
     vp, lg = ctypes.c_void_p, ctypes.c_long
     signatures = {  # name: (argument types, result type)
         "dmeda_csv_rows": ([ctypes.c_int, lg, lg, vp, vp, vp, vp, ctypes.POINTER(lg)], lg),
-        "dmeda_csv_stream_open": ([vp, ctypes.c_char_p, ctypes.c_char_p, lg], vp),
+        "dmeda_csv_stream_open": ([vp, ctypes.c_char_p, ctypes.c_char_p, lg, ctypes.POINTER(vp)], vp),
         "dmeda_csv_stream_close": ([vp, lg, lg, ctypes.POINTER(lg)], lg),
         "dmeda_csv_stream_commit": ([vp, lg, lg, ctypes.c_char_p], lg),
         "dmeda_csv_stream_ready": ([vp, lg], lg),

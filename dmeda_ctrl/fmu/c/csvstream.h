@@ -348,10 +348,13 @@ static int hand_over(csv_stream *s, size_t need) {
    strides and kinds, the file's name and the header (one allocation to make and free, not six). */
 static void stream_free(csv_stream *s) { free(s); }
 
-/* The table of file path (create: a new file, else an existing one), header and columns; NULL
-   when memory or a thread cannot be had.  desc: ncols, nrows, create, block_rows, then the
+/* The table of file path (create: a new file, else an existing one), header and columns, also
+   stored at *out (the caller's memory: a caller interrupted as this returns still has it);
+   NULL when memory or a thread cannot be had.  desc: ncols, nrows, create, block_rows, then the
    columns' ncols pointers, ncols byte strides and ncols kinds (one array: one argument). */
-void *dmeda_csv_stream_open(const intptr_t *desc, const char *path, const char *header, long header_len) {
+void *dmeda_csv_stream_open(const intptr_t *desc, const char *path, const char *header, long header_len,
+                            void **out) {
+    *out = NULL;
     int ncols = (int)desc[0], create = (int)desc[2];
     long nrows = (long)desc[1], block_rows = (long)desc[3];
     size_t m = (size_t)(ncols > 0 ? ncols : 1); /* each part holds one entry at least */
@@ -393,6 +396,7 @@ void *dmeda_csv_stream_open(const intptr_t *desc, const char *path, const char *
         stream_free(s);
         return NULL;
     }
+    *out = s;
     return s;
 }
 
