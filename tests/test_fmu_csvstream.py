@@ -765,17 +765,36 @@ def test_a_close_after_a_commit_must_end_where_the_commit_did(tmp_path):
         stream.commit(40)
 
 
-def test_a_commit_with_much_left_splits_it_and_close_renames(tmp_path):
-    """Nothing said ready before the commit of 9000 rows: the writer begins the first half, close()
-    formats the rest and renames the file (nothing is in place before it); the same bytes."""
+def test_a_commit_with_much_left_shares_it_and_close_renames(tmp_path):
+    """Nothing said ready before the commit of 9000 rows: the writer goes on from the front, and
+    after a pause (a run building its result) close() takes the rest from the back and renames
+    the file (nothing is in place before it); the same bytes, the writer's share grown by the
+    pause."""
     full = _numeric(9000, seed=25)
     path = tmp_path / "r.csv"
     stream = csvstream.CSVStream(path, full)
     stream.commit(9000)
-    assert 0 < stream._mid < 9000 and not path.exists()
+    assert not stream._writer_ends
+    time.sleep(0.02)
+    assert not path.exists()
     stream.close(9000)
     assert path.read_bytes() == csvwrite.csv_bytes(full) and os.listdir(tmp_path) == ["r.csv"]
-    assert stream.stats["tail_rows"] >= 9000 - stream._mid
+    assert 0 <= stream.stats["tail_rows"] < 4500  # the writer took more than half
+
+
+@pytest.mark.parametrize("where", [[8000], [100, 8000], [100]])
+def test_a_shared_rest_names_the_tables_first_non_finite_value(tmp_path, where):
+    """A NaN in the part the closing thread takes from the back, in the writer's part too, or
+    in the writer's only: close() names the first of the table and leaves nothing."""
+    full = _numeric(9000, seed=26)
+    for row in where:
+        full["x"][row] = np.nan
+    stream = csvstream.CSVStream(tmp_path / "r.csv", full)
+    with pytest.raises(
+        DivergenceError, match=rf"non-finite value \(nan\) of x at t = .* \(row {where[0] + 1}\)"
+    ):
+        stream.close(9000)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_an_interrupt_as_the_compiled_writer_starts_leaks_no_writer_and_no_file(tmp_path, monkeypatch):

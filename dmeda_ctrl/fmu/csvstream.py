@@ -159,7 +159,7 @@ class CSVStream:
         # the compiled writer creates the file itself, off this thread's path (a staged output's
         # temporary exists: it is emptied, not created)
         create = not is_staged(path)
-        self._path, self._staged, self._committed, self._mid = path, not create, -1, -1
+        self._path, self._staged, self._committed, self._writer_ends = path, not create, -1, False
         self._target = atomic_path(path, create=not compiled)
         tmp = self._target.__enter__()
         self._tmp, self._fd = tmp, -1
@@ -229,8 +229,8 @@ class CSVStream:
         The compiled writer formats what is left, closes the file and renames it into place on
         its own thread while the caller goes on (a run builds its result meanwhile); the rename
         is the commit: an :meth:`abort` after it leaves the whole table in place.  When much is
-        left (as :meth:`close` splits it), the writer begins the first half now and
-        :meth:`close` formats the rest and renames the file.  With the
+        left, the writer goes on from the front and :meth:`close` takes the rest from the back
+        (as it always shares a long rest) and renames the file.  With the
         Python writer, or a target staged by an :class:`~dmeda_ctrl.io.OutputFiles`
         transaction, nothing happens here: :meth:`close` does it all.
 
@@ -250,7 +250,7 @@ class CSVStream:
         if self._staged or not isinstance(self._writer, _CWriter) or self._committed >= 0:
             return
         self._committed = self._ready = rows
-        self._mid = self._writer.commit(rows, os.fsencode(self._path))
+        self._writer_ends = self._writer.commit(rows, os.fsencode(self._path)) == rows
         error = self._writer.error_now()
         if error is not None:
             self._fail(error)
@@ -272,25 +272,23 @@ class CSVStream:
             *rows* outside the ready rows and the columns' length.
         """
         began, rows = time.perf_counter(), self._check_rows(rows)
-        if self._committed >= 0 and self._mid == rows:
+        if self._committed >= 0 and self._writer_ends:
             self._close_committed(rows, began)
             return
-        try:  # the writer takes the first half of what is left (split at the commit, if any), this thread the rest
-            mid = self._mid if self._committed >= 0 else self._writer.split(rows)
-            late: DivergenceError | None = None
-            try:
+        try:  # what the writer has not taken is shared: this thread formats its part
+            if isinstance(self._writer, _CWriter):
+                mid, tail = self._take_from_the_back(rows)
+            else:
+                mid = self._writer.split(rows)
                 tail = self._text(mid, rows, 0)
-            except DivergenceError as exc:  # an earlier row may be non-finite too: the first is named
-                late, tail = exc, []
-            front_start = self._writer.stop()  # what it has not taken of its half: formatted here too
+            front_start = self._writer.stop()  # what it has not taken of its part: formatted here too
             front = self._text(front_start, mid, 1)
-            if late is not None:
-                raise late
-        except BaseException as exc:
+        except DivergenceError:
             self.abort()
-            error = self._writer.error()
-            if isinstance(exc, DivergenceError) and isinstance(error, DivergenceError):
-                raise error from None  # the writer's refusal is of an earlier row
+            self._refuse_first_nonfinite(rows)  # the table's first, wherever it was met
+            raise
+        except BaseException:
+            self.abort()
             raise
         error = self._writer.error()
         if error is not None:
@@ -316,6 +314,35 @@ class CSVStream:
         self.stats["bytes"] += self.stats.pop("writer_bytes")
         self.stats.update(rows=rows, tail_rows=rows - mid + max(0, mid - front_start))
         self.stats["close_wait_seconds"] = time.perf_counter() - began
+
+    def _take_from_the_back(self, rows: int) -> tuple[int, list[Any]]:
+        """The compiled writer's rest shared with it: the first row of the part this thread
+        formats and that part's text.  Little left is all the writer's (stopped here, nothing
+        formatted); more, this thread takes a block at a time from the back while the writer
+        goes on from the front, until they meet: neither waits for the other, whenever this
+        thread begins (after a commit, the writer has gone on meanwhile)."""
+        writer = self._writer
+        if not isinstance(writer, _CWriter) or (self._committed < 0 and writer.end(rows) == rows):
+            return rows, []
+        blocks, end = [], rows
+        while not writer.failed() and (first := writer.steal()) >= 0:  # failed: reported after
+            blocks.append(self._text(first, end, 0, copy=True))
+            end = first
+        return end, [piece for block in reversed(blocks) for piece in block]
+
+    def _refuse_first_nonfinite(self, rows: int) -> None:
+        """Raise :class:`DivergenceError` at the table's first non-finite value (none: return)."""
+        first: tuple[int, int] | None = None
+        for j, column in enumerate(self._columns):
+            if column.dtype.kind != "f":
+                continue
+            finite = np.isfinite(column[:rows])
+            if not finite.all():
+                row = int(np.argmin(finite))
+                if first is None or row < first[0]:
+                    first = (row, j)
+        if first is not None:
+            _refuse_nonfinite(self.names, self._columns, *first)
 
     def _check_rows(self, rows: int) -> int:
         """*rows* as an int, if this process's open stream can end there (else aborted, ValueError)."""
@@ -395,15 +422,16 @@ class CSVStream:
         if os.getpid() != self._pid:
             raise ValueError(f"the CSV stream was opened by process {self._pid} (this is a forked child)")
 
-    def _text(self, r0: int, r1: int, spare: int) -> list[Any]:
+    def _text(self, r0: int, r1: int, spare: int, copy: bool = False) -> list[Any]:
         """The text of rows ``r0:r1`` kept until written, by the closing thread's formatter
-        *spare* (0 the tail's, 1 the rest's): its buffer itself if it is one block."""
+        *spare* (0 the tail's, 1 the rest's): its buffer itself if it is one block (unless *copy*:
+        the buffer is used again before the text is written)."""
         if r1 <= r0:
             return []
         blocks = self._spare[spare]
         if blocks is None:
             blocks = self._spare[spare] = _Blocks(self.names, self._chunk_bytes, self._n)
-        if r1 - r0 <= blocks.per_block:
+        if r1 - r0 <= blocks.per_block and not copy:
             return list(self._pieces(r0, r1, blocks))
         return [bytes(p) for p in self._pieces(r0, r1, blocks)]  # the buffer is reused: copies
 
@@ -432,6 +460,7 @@ class _CWriter:
         if b"\0" in name:  # C would open the name cut at the NUL: another file (as os.open refuses it)
             raise ValueError("embedded null byte")
         per_block = max(1, block_bytes // (csvwrite.MAX_CELL * len(stream.names) + 1))
+        self._block_rows = per_block  # also the blocks the closing thread takes from the back
         lead = (len(stream.names), stream._n, int(create), per_block)
         desc, self._desc = csvwrite.column_table(stream._columns, lead)  # kept: C reads the pointers
         self._h: int | None = None
@@ -472,20 +501,30 @@ class _CWriter:
             self._read_error()
         return self._error
 
-    def split(self, rows: int) -> int:
-        """Leave the writer the first half of what it has not taken (all, if little is left:
-        then it is also stopped here, and its facts read, in the same call)."""
+    def end(self, rows: int) -> int:
+        """The table ends after *rows*: all that is left is the writer's if it is little (then it
+        is also stopped here, and its facts read, in the same call: returns *rows*), else it is
+        shared (:meth:`steal`: returns -1)."""
         out = _FACTS()
-        mid = int(self._lib.dmeda_csv_stream_close(self._h, rows, self._min_split, out))
-        if mid == rows:
+        answer = int(self._lib.dmeda_csv_stream_close(self._h, rows, self._min_split, out))
+        if answer == rows:
             self._taken, self._final = int(out[7]), list(out[:7])
-        return mid
+        return answer
+
+    def steal(self) -> int:
+        """The first row of the last block the writer has not taken, now the caller's (-1: none left)."""
+        return int(self._lib.dmeda_csv_stream_steal(self._h, self._block_rows))
 
     def commit(self, rows: int, target: bytes) -> int:
-        """The writer takes all up to *rows*, then closes the file and renames it onto *target*
-        (returns *rows*), or, if much is left, the first half of it (returns the middle row)."""
+        """The table ends after *rows*: the writer takes all that is left, then closes the file
+        and renames it onto *target* (returns *rows*), or, if much is left, shares it
+        (:meth:`steal`: returns -1)."""
         self._target_name = target  # C keeps the pointer: kept here until the handle is freed
         return int(self._lib.dmeda_csv_stream_commit(self._h, rows, self._min_split, target))
+
+    def failed(self) -> bool:
+        """Whether the writer has stopped on an error (its error word: no call)."""
+        return bool(self._words[2])
 
     def error_now(self) -> BaseException | None:
         """What stopped the writer so far (its error word, read with no call unless it is set)."""

@@ -99,6 +99,7 @@ def _library() -> Any:
         "dmeda_csv_stream_open": ([vp, ctypes.c_char_p, ctypes.c_char_p, lg, ctypes.POINTER(vp)], vp),
         "dmeda_csv_stream_close": ([vp, lg, lg, ctypes.POINTER(lg)], lg),
         "dmeda_csv_stream_commit": ([vp, lg, lg, ctypes.c_char_p], lg),
+        "dmeda_csv_stream_steal": ([vp, lg], lg),
         "dmeda_csv_stream_ready": ([vp, lg], lg),
         "dmeda_csv_stream_stop": ([vp, ctypes.c_int], lg),
         "dmeda_csv_stream_facts": ([vp, ctypes.POINTER(lg)], None),

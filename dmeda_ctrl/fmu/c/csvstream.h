@@ -4,14 +4,16 @@
  * existing one it empties) and writes the header there, off the caller's path, then formats the
  * rows said ready (dmeda_csv_stream_ready), a block of at most block_rows at a time (a whole
  * one, unless fewer rows have waited TAKE_REST_NS: a producer that pauses or has ended), and
- * appends them, never taking rows beyond the limit dmeda_csv_stream_split sets.  It needs
+ * appends them, never taking rows beyond the limit (lowered by dmeda_csv_stream_steal).  It needs
  * no Python and no GIL, so the stepping loop is never kept waiting by it.  A non-finite value
  * or a failed write stops it before anything of that block is written; the state says which
  * (dmeda_csv_stream_facts).  dmeda_csv_stream_stop makes it take no new block and waits until
  * it has left the table.  dmeda_csv_stream_commit ends the table where the producer says and,
  * when little is left, leaves the writer the rest and the end of the file: it writes what is
  * left, closes the file and renames it into place, while the producer goes on (stop then
- * waits for that); more is split as dmeda_csv_stream_split does, the writer's half begun.
+ * waits for that); more is shared: the writer goes on from the front, the closing thread
+ * takes blocks from the back (dmeda_csv_stream_steal) until they meet, so neither waits for
+ * the other whenever it starts.
  *
  * The threads outlive their tables: a thread whose table is done parks (at most MAX_PARKED
  * wait, but one taken for a table it could not serve goes back; more end) and the next
@@ -412,43 +414,40 @@ long dmeda_csv_stream_ready(void *h, long rows) {
     return err;
 }
 
-/* Rows 0 .. rows - 1 are final: leave the writer the first half of those it has not taken, or
-   all of them if fewer than min_split (then it ends when they are written); it takes no row
-   beyond.  Returns the first row it will not take. */
-long dmeda_csv_stream_split(void *h, long rows, long min_split) {
-    csv_stream *s = h;
+/* The table ends after rows rows (all final).  If fewer than min_split of them are left, the
+   writer takes them all and ends (and, given a target, kept by the caller until the table is
+   freed, closes the file and renames it onto target, on its own thread: dmeda_csv_stream_stop
+   (not now) waits for that, and the facts say how the rename went); returns rows.  Otherwise
+   the writer goes on taking blocks from the front while the caller takes them from the back
+   (dmeda_csv_stream_steal); returns -1. */
+static long end_table(csv_stream *s, long rows, long min_split, const char *target) {
     pthread_mutex_lock(&s->mu);
-    long start = s->taken;
-    long mid = rows - start >= min_split ? start + (rows - start) / 2 : rows;
-    if (mid > s->ready) STORE(s->ready, mid);
-    if (mid < s->limit) STORE(s->limit, mid);
-    if (mid == rows) STORE(s->finish, 1);
-    if (s->writer_sleeps) pthread_cond_signal(&s->cv);
-    pthread_mutex_unlock(&s->mu);
-    return mid;
-}
-
-/* The table ends after rows rows (all final) and is kept.  If fewer than min_split of them are
-   left, the writer takes them all, then closes the file and renames it onto target (kept by the
-   caller until the table is freed), on its own thread: dmeda_csv_stream_stop (not now) waits
-   for that, and the facts say how the rename went.  Otherwise it is dmeda_csv_stream_split:
-   the writer takes the first half (begun now, while the caller goes on), the caller formats the
-   rest and renames the file.  Returns the first row the writer will not take (rows: it takes
-   all and renames). */
-long dmeda_csv_stream_commit(void *h, long rows, long min_split, const char *target) {
-    csv_stream *s = h;
-    pthread_mutex_lock(&s->mu);
-    long start = s->taken;
-    long mid = rows - start >= min_split ? start + (rows - start) / 2 : rows;
-    if (mid > s->ready) STORE(s->ready, mid);
-    if (mid < s->limit) STORE(s->limit, mid);
-    if (mid == rows) {
+    int all = rows - s->taken < min_split;
+    if (rows > s->ready) STORE(s->ready, rows);
+    if (rows < s->limit) STORE(s->limit, rows);
+    if (all) {
         s->target = target;
         STORE(s->finish, 1);
     }
     if (s->writer_sleeps) pthread_cond_signal(&s->cv);
     pthread_mutex_unlock(&s->mu);
-    return mid;
+    return all ? rows : -1;
+}
+
+/* end_table with a target: the table is kept (the rename is the commit). */
+long dmeda_csv_stream_commit(void *h, long rows, long min_split, const char *target) {
+    return end_table(h, rows, min_split, target);
+}
+
+/* The last rows, at most n, of those the writer has not taken, for the caller to format: their
+   first row (the writer takes none from there on), or -1 when the writer has taken all. */
+long dmeda_csv_stream_steal(void *h, long n) {
+    csv_stream *s = h;
+    pthread_mutex_lock(&s->mu);
+    long limit = s->limit, first = limit - n > s->taken ? limit - n : s->taken;
+    if (first < limit) STORE(s->limit, first);
+    pthread_mutex_unlock(&s->mu);
+    return first < limit ? first : -1;
 }
 
 /* Take no new block (unless a split left it all and not now: then none beyond the limit) and
@@ -491,16 +490,17 @@ void dmeda_csv_stream_facts(void *h, long *out) {
     pthread_mutex_unlock(&s->mu);
 }
 
-/* The end of the table after rows rows: as dmeda_csv_stream_split; if that leaves the writer all
-   that is left, also as dmeda_csv_stream_stop (not now) and dmeda_csv_stream_facts, the rows
-   taken in out[7] (one call, where the caller has nothing to format).  Returns the split. */
+/* The end of the table after rows rows, not kept by the writer (end_table without a target);
+   if that leaves the writer all that is left, also as dmeda_csv_stream_stop (not now) and
+   dmeda_csv_stream_facts, the rows taken in out[7] (one call, where the caller has nothing to
+   format).  Returns end_table's answer. */
 long dmeda_csv_stream_close(void *h, long rows, long min_split, long *out) {
-    long mid = dmeda_csv_stream_split(h, rows, min_split);
-    if (mid == rows) {
+    long all = end_table(h, rows, min_split, NULL);
+    if (all == rows) {
         out[7] = dmeda_csv_stream_stop(h, 0);
         dmeda_csv_stream_facts(h, out);
     }
-    return mid;
+    return all;
 }
 
 /* Stop (if not stopped) and release; the caller closes the file (its descriptor: out[5] of the
