@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from dmeda_ctrl.errors import DivergenceError
-from dmeda_ctrl.fmu import csvstream, csvwrite
+from dmeda_ctrl.fmu import csvstream, csvthreads, csvwrite
 
 
 @pytest.fixture(params=["compiled", "python", "fallback"])
@@ -188,7 +188,7 @@ def test_a_stream_that_cannot_start_its_python_writer_closes_its_file_and_leaves
         raise RuntimeError("can't start new thread")
 
     monkeypatch.setattr(csvstream, "_C_WRITER", False)
-    monkeypatch.setattr(csvstream._thread, "start_new_thread", refuse)
+    monkeypatch.setattr(csvthreads._thread, "start_new_thread", refuse)
     with warnings.catch_warnings(record=True) as seen:
         warnings.simplefilter("always", ResourceWarning)
         with pytest.raises(RuntimeError, match="can't start new thread"):
@@ -604,7 +604,7 @@ def test_a_stream_in_a_cycle_collected_as_its_python_writer_takes_a_block_is_abo
                 real.sleep(1e-3)
             return real.thread_time()
 
-    monkeypatch.setattr(csvstream, "time", HeldClock())
+    monkeypatch.setattr(csvthreads, "time", HeldClock())
     stream.rows_ready(100)
     assert taken.wait(30)  # the writer has taken rows 0..99
     del stream
@@ -807,7 +807,7 @@ def test_an_interrupt_as_the_compiled_writer_starts_leaks_no_writer_and_no_file(
         def from_address(address):
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(csvstream, "_WORDS", Interrupted)
+    monkeypatch.setattr(csvthreads, "_WORDS", Interrupted)
     with pytest.raises(KeyboardInterrupt):
         csvstream.CSVStream(tmp_path / "run.csv", {"time": np.zeros(300)})
     assert len(freed) == 1 and freed[0]
