@@ -17,17 +17,18 @@ import os
 import threading
 import time
 import weakref
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from dmeda_ctrl.errors import DivergenceError
 
 from . import csvwrite
 from .csvwrite import _Blocks, _refuse_nonfinite
 
-if TYPE_CHECKING:
-    from .csvstream import CSVStream
-
 __all__: list[str] = []  # private to fmu.csvstream
+
+# A writer's *stream* is its CSVStream (not imported here: csvstream imports this module), of
+# which it reads ``names``, ``_columns`` and ``_n`` and, the Python writer, calls ``_pieces``
+# and ``_append``.
 
 #: Fewest values left at :meth:`CSVStream.close` that are shared between the writer and the
 #: closing thread; fewer are left to the writer (formatting them costs less than the closing
@@ -42,7 +43,7 @@ _WORDS = ctypes.c_long * 3
 _FACTS = ctypes.c_long * 8
 
 
-def _min_split(stream: CSVStream) -> int:
+def _min_split(stream: Any) -> int:
     """Fewest rows :meth:`CSVStream.close` shares with the writer (:data:`_MIN_SPLIT_CELLS`)."""
     return max(1, _MIN_SPLIT_CELLS // max(1, len(stream.names)))
 
@@ -50,7 +51,7 @@ def _min_split(stream: CSVStream) -> int:
 class _CWriter:
     """The compiled writer thread (``c/csvfmt.c``): formats and writes with no Python, no GIL."""
 
-    def __init__(self, stream: CSVStream, lib: Any, block_bytes: int, file: tuple[Any, bool, bytes]) -> None:
+    def __init__(self, stream: Any, lib: Any, block_bytes: int, file: tuple[Any, bool, bytes]) -> None:
         """*file*: the temporary's path, whether it is to be created (else emptied), the header."""
         # the stream's names and columns, not the stream: a reference to it would make a cycle,
         # and a stream dropped unclosed would be aborted only by a cyclic collection (its
@@ -197,7 +198,7 @@ class _CWriter:
 class _PythonWriter:
     """A Python writer thread around the formatter (non-numeric columns, or no compiled library)."""
 
-    def __init__(self, stream: CSVStream, blocks: _Blocks) -> None:
+    def __init__(self, stream: Any, blocks: _Blocks) -> None:
         # a weak reference: the thread must not keep a dropped stream alive (its __del__ aborts)
         self._stream, self._blocks = weakref.ref(stream), blocks
         self._min_split = _min_split(stream)
