@@ -252,9 +252,6 @@ class CSVStream:
             *rows* outside the ready rows and the columns' length.
         """
         began, rows = time.perf_counter(), self._check_rows(rows)
-        if self._committed >= 0 and self._writer_ends:
-            self._close_committed(rows, began)
-            return
         try:  # what the writer has not taken is shared: this thread formats its part
             if isinstance(self._writer, _CWriter):
                 mid, tail = self._take_from_the_back(rows)
@@ -275,21 +272,17 @@ class CSVStream:
             self._fail(error)
         self._closed = True  # no abort() follows: the writer is freed here, whatever fails next
         self.stats.update(self._writer.facts())
-        fd, self._fd = self._writer.file(self._fd), -1
+        renamed, fd = self._writer.renamed(), self._writer.file(self._fd)
+        self._fd = -1
         self._writer.release()
-        try:
-            try:
-                for piece in front + tail:
-                    self.stats["bytes"] += _write_all(fd, piece)
-            except BaseException:
-                with contextlib.suppress(OSError):
-                    os.close(fd)
-                raise
-            os.close(fd)  # once: the descriptor is gone even when this fails
-        except BaseException as exc:
-            named = self._about_file(exc)
-            self._target.__exit__(type(named), named, exc.__traceback__)  # raises it as the user's file's
-            raise
+        if renamed > 0:  # the committed writer's close or rename failed (an errno): the temporary goes
+            exc = OSError(renamed, os.strerror(renamed), os.fspath(self._tmp))
+            self._target.__exit__(OSError, exc, None)  # raises it as the user's file's
+            raise exc
+        if renamed == 0:  # the committed writer closed and renamed the file
+            self._target.renamed()
+        else:
+            self._write_rest(fd, front + tail)
         self._target.__exit__(None, None, None)
         self.stats["bytes"] += self.stats.pop("writer_bytes")
         self.stats.update(rows=rows, tail_rows=rows - mid + max(0, mid - front_start))
@@ -302,8 +295,10 @@ class CSVStream:
         goes on from the front, until they meet: neither waits for the other, whenever this
         thread begins (after a commit, the writer has gone on meanwhile)."""
         writer = self._writer
-        if not isinstance(writer, _CWriter) or (self._committed < 0 and writer.end(rows) == rows):
+        if not isinstance(writer, _CWriter):
             return rows, []
+        if self._writer_ends if self._committed >= 0 else writer.end(rows) == rows:
+            return rows, []  # all the writer's (and a commit's rename: close() reads how it went)
         blocks, end = [], rows
         while not writer.failed() and (first := writer.steal()) >= 0:  # failed: reported after
             blocks.append(self._text(first, end, 0, copy=True))
@@ -338,28 +333,21 @@ class CSVStream:
             raise ValueError(f"a table of {rows} rows: {said}, {self._n} at most")
         return rows
 
-    def _close_committed(self, rows: int, began: float) -> None:
-        """Wait for the writer that :meth:`commit` left the rest and the rename to; what failed is raised."""
-        self._writer.stop()
-        error = self._writer.error()
-        if error is not None:
-            self._fail(error)  # it stopped before the rename: the temporary goes
-        self._closed = True
-        self.stats.update(self._writer.facts())
-        renamed, fd = self._writer.renamed(), self._writer.file(-1)
-        self._writer.release()
-        if renamed > 0:  # closing or renaming the file failed (an errno): the temporary goes
-            exc = OSError(renamed, os.strerror(renamed), os.fspath(self._tmp))
-            self._target.__exit__(OSError, exc, None)  # raises it as the user's file's
-            raise exc
-        if renamed == 0:
-            self._target.renamed()
-        elif fd >= 0:  # not renamed, no error (not reached): closed and renamed here
-            os.close(fd)
-        self._target.__exit__(None, None, None)
-        self.stats["bytes"] += self.stats.pop("writer_bytes")
-        self.stats.update(rows=rows, tail_rows=0)
-        self.stats["close_wait_seconds"] = time.perf_counter() - began
+    def _write_rest(self, fd: int, pieces: list[Any]) -> None:
+        """Append the closing thread's *pieces* and close the file (a failure: as the user's file's)."""
+        try:
+            try:
+                for piece in pieces:
+                    self.stats["bytes"] += _write_all(fd, piece)
+            except BaseException:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+                raise
+            os.close(fd)  # once: the descriptor is gone even when this fails
+        except BaseException as exc:
+            named = self._about_file(exc)
+            self._target.__exit__(type(named), named, exc.__traceback__)  # raises it as the user's file's
+            raise
 
     def abort(self) -> None:
         """Stop the writer and remove the temporary (nothing is left of the table).

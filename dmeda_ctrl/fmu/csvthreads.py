@@ -131,7 +131,7 @@ class _CWriter:
 
     def error_now(self) -> BaseException | None:
         """What stopped the writer so far (its error word, read with no call unless it is set)."""
-        if self._error is None and self._words[2]:
+        if self._error is None and self.failed():
             self._read_error()
         return self._error
 
