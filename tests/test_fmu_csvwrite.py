@@ -51,7 +51,7 @@ def _k(q: int, wide: bool) -> int:
 def test_the_power_table_is_ten_to_minus_k_rounded_up_to_128_bits():
     table = csvwrite.power_table()
     lo, hi = csvwrite.K_RANGE
-    assert len(table) == hi - lo + 1 == 617
+    assert len(table) == hi - lo + 1 == 619
     for k, g in zip(range(lo, hi + 1), table):
         exact = Fraction(10) ** -k * Fraction(2) ** (127 - _floor_log2(Fraction(10) ** -k))
         assert 2**127 <= g < 2**128 and 0 <= g - exact < 1, k
@@ -108,6 +108,82 @@ def test_the_scaled_interval_ends_are_never_within_2_to_the_minus_67_of_an_integ
     )
     assert worst > Fraction(1, 2**67), float(worst)
     assert worst < Fraction(1, 2**66)  # the bound is tight: no slack to lose to a table change
+
+
+def _dragonbox_k(e: int) -> int:
+    """csvfmt.c's Dragonbox exponent: floor(log10 2**e) - kappa, kappa = 2."""
+    return ((e * 315653) >> 20) - 2
+
+
+def test_the_dragonbox_scaling_holds_for_every_exponent():
+    """k in the table, beta = e + floor(log2 10**-k) in 6 .. 9 (so (2c + 1) << beta fits 64 bits),
+    and delta, the interval's scaled width 2**e 10**-k, read off g's high word without error."""
+    table, (lo, hi) = csvwrite.power_table(), csvwrite.K_RANGE
+    for e in _Q_RANGE:
+        k = _dragonbox_k(e)
+        assert k == _floor_log10(Fraction(2) ** e) - 2 and lo <= k <= hi, e
+        b = (-k * 1741647) >> 19
+        assert b == _floor_log2(Fraction(10) ** -k), (e, k)
+        beta = e + b
+        assert 6 <= beta <= 9 and (2**54 - 1) << beta < 2**64, (e, beta)
+        delta = Fraction(2) ** e * Fraction(10) ** -k
+        assert table[k - lo] >> 64 >> (63 - beta) == delta.numerator // delta.denominator, e
+
+
+def _near_integer_multiples(alpha: Fraction, x_max: int, eps: Fraction) -> list[int]:
+    """Every x <= x_max whose x alpha is not an integer but within eps of one (eps x_max < 1/2).
+
+    Such an x over the nearest integer is within 1/(2 x**2) of alpha, so (Legendre) it is a
+    multiple m q of a convergent's denominator q, at a distance m times q's.
+    """
+    num, den = alpha.numerator, alpha.denominator
+    out, p0, q0, p1, q1, n, d = [], 0, 1, 1, 0, num, den
+    while d:
+        a = n // d
+        n, d = d, n - a * d
+        p0, q0, p1, q1 = p1, q1, a * p1 + p0, a * q1 + q0
+        if q1 > x_max:
+            break
+        r = q1 * num % den
+        dist = Fraction(min(r, den - r), den)
+        m = 1
+        while dist and m * q1 <= x_max and m * dist < eps:
+            out.append(m * q1)
+            m += 1
+    return out
+
+
+def test_no_dragonbox_product_is_within_2_to_the_minus_64_of_an_integer():
+    """Why the Dragonbox path's floors and integer tests are exact for every double.
+
+    It scales x = 2c - 1, 2c, 2c + 1 (c < 2**53; 2**52 <= c for a normal v) by 2**(e - 1) 10**-k
+    with a g rounded up by under one unit (an error below 2**-65) and keeps 64 fraction bits: exact
+    when every such x alpha is an integer or at least 2**-64 from one.  A few x do come closer
+    (three exponents near 2**670), all below the normal range, where no double's x falls.
+    """
+    eps, close = Fraction(1, 2**64), []
+    for e in _Q_RANGE:
+        alpha = Fraction(2) ** (e - 1) * Fraction(10) ** -_dragonbox_k(e)
+        x_min = 1 if e == -1074 else 2**53 - 1  # c = 1 .. 2**53 - 1 at the subnormals' e
+        found = _near_integer_multiples(alpha, 2**54, eps)
+        assert all(x < x_min for x in found), (e, [x for x in found if x >= x_min])
+        close += [(e, x) for x in found]
+    assert close and all(668 <= e <= 670 for e, _ in close), close  # the search finds what it should
+
+
+def test_the_text_is_reprs_for_random_doubles_of_every_exponent(formatter):
+    """Random bit patterns, and random 15- to 17-digit decimals: repr's text (the Dragonbox path
+    against an independent implementation)."""
+    rng = np.random.default_rng(20261224)
+    bits = rng.integers(0, 0x7FF0000000000000, size=20000, dtype=np.uint64)
+    low = bits & np.uint64(0xFFF0000000000000) | rng.integers(0, 64, size=bits.size, dtype=np.uint64)
+    decimals = [
+        float(f"{m}e{x}") for m, x in zip(rng.integers(10**14, 10**17, 5000), rng.integers(-330, 295, 5000))
+    ]
+    v = np.concatenate([bits.view(np.float64), low.view(np.float64), -np.array(decimals)])
+    v = v[np.isfinite(v)]
+    text = csvwrite.csv_bytes({"v": v}).decode().split("\n")[1:-1]
+    assert text == [repr(x) for x in v.tolist()]
 
 
 def test_the_text_is_reprs_at_the_hard_places(formatter):

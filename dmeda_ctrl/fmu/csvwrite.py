@@ -3,9 +3,10 @@
 Every float is written as Python's ``repr`` writes it — the shortest decimal digits that read
 back as the same double, bit for bit (``float(text) == value``, ``-0.0`` kept), of those the
 closest — so the text is the same with or without the compiled formatter.  The compiled
-formatter ``c/csvfmt.c`` finds the digits by the Schubfach method (R. Giulietti, 2020): the
-value's rounding interval scaled by a 128-bit power of ten, every comparison exact, no
-fallback (the tests prove the scaling precise enough for every exponent of a double).  Integers and Booleans are
+formatter ``c/csvfmt.c`` finds the digits by Dragonbox (J. Jeon, 2020), and those of powers of
+two by the Schubfach method (R. Giulietti, 2020): the value's rounding interval scaled by a
+128-bit power of ten, every comparison exact, no fallback (the tests prove the scaling precise
+enough for both, for every exponent of a double).  Integers and Booleans are
 written as integers, strings double-quoted.  A NaN or infinity is refused
 (:class:`~dmeda_ctrl.errors.DivergenceError` naming the column and the row's time): a
 diverged run writes no table.
@@ -45,14 +46,15 @@ MAX_CELL = 32
 #: Size of the buffer a block of rows is formatted into [bytes] (:func:`csv_chunks`).
 CHUNK_BYTES = 1 << 20
 
-#: Decimal exponents of the formatter's table: ``floor(log10 2**q)`` over the doubles' ``q``.
-K_RANGE = (-324, 292)
+#: Decimal exponents of the formatter's table: ``floor(log10 2**q)`` over the doubles' ``q``, and
+#: two below (Dragonbox's ``floor(log10 2**q) - 2``).
+K_RANGE = (-326, 292)
 
 
 def power_table() -> list[int]:
     """The formatter's 128-bit scalings ``g(k) = ceil(10**-k * 2**(127 - b))``, ``b = floor(log2 10**-k)``.
 
-    One for each ``k`` of :data:`K_RANGE` (617), computed with exact integer arithmetic: ``g`` is
+    One for each ``k`` of :data:`K_RANGE` (619), computed with exact integer arithmetic: ``g`` is
     ``10**-k`` with its leading bit at bit 127, rounded up unless it is exact.
 
     Returns
