@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from fractions import Fraction
 
 import numpy as np
@@ -70,6 +71,18 @@ def test_the_integer_logarithms_hold_for_every_exponent():
             assert 1 <= q + b + 1 <= 4  # h: the scaled ends (< 2**55) shifted by h stay below 2**59
 
 
+def _convergent_denominators(alpha: Fraction, x_max: int) -> Iterator[int]:
+    """The denominators (at most x_max) of alpha's continued-fraction convergents, in order."""
+    n, d, q0, q1 = alpha.numerator, alpha.denominator, 1, 0
+    while d:
+        a = n // d
+        n, d = d, n - a * d
+        q0, q1 = q1, a * q1 + q0
+        if q1 > x_max:
+            return
+        yield q1
+
+
 def _nearest_integer_distance(alpha: Fraction, x_max: int) -> Fraction:
     """min over 1 <= x <= x_max of |x alpha - round(x alpha)| where it is not 0.
 
@@ -79,15 +92,7 @@ def _nearest_integer_distance(alpha: Fraction, x_max: int) -> Fraction:
     num, den = alpha.numerator, alpha.denominator
     if den <= x_max:
         return Fraction(1, den)
-    p0, q0, p1, q1 = 0, 1, 1, 0
-    n, d, last = num, den, 1
-    while d:
-        a = n // d
-        n, d = d, n - a * d
-        p0, q0, p1, q1 = p1, q1, a * p1 + p0, a * q1 + q0
-        if q1 > x_max:
-            break
-        last = q1
+    last = max(_convergent_denominators(alpha, x_max), default=1)  # they increase
     r = last * num % den
     return Fraction(min(r, den - r), den)
 
@@ -136,19 +141,12 @@ def _near_integer_multiples(alpha: Fraction, x_max: int, eps: Fraction) -> list[
     Such an x over the nearest integer is within 1/(2 x**2) of alpha, so (Legendre) it is a
     multiple m q of a convergent's denominator q, at a distance m times q's.
     """
-    num, den = alpha.numerator, alpha.denominator
-    out, p0, q0, p1, q1, n, d = [], 0, 1, 1, 0, num, den
-    while d:
-        a = n // d
-        n, d = d, n - a * d
-        p0, q0, p1, q1 = p1, q1, a * p1 + p0, a * q1 + q0
-        if q1 > x_max:
-            break
-        r = q1 * num % den
-        dist = Fraction(min(r, den - r), den)
-        m = 1
-        while dist and m * q1 <= x_max and m * dist < eps:
-            out.append(m * q1)
+    num, den, out = alpha.numerator, alpha.denominator, []
+    for q in _convergent_denominators(alpha, x_max):
+        r = q * num % den
+        dist, m = Fraction(min(r, den - r), den), 1
+        while dist and m * q <= x_max and m * dist < eps:
+            out.append(m * q)
             m += 1
     return out
 
