@@ -782,6 +782,21 @@ def test_a_commit_with_much_left_shares_it_and_close_renames(tmp_path):
     assert 0 <= stream.stats["tail_rows"] < 4500  # the writer took more than half
 
 
+def test_a_shared_rest_the_writer_has_done_by_the_close_is_left_to_it(tmp_path):
+    """The commit shared 9000 rows; by close() the writer has written them all (waited for
+    here): close() asks again, finds little left and leaves the writer the end, its rename
+    included (no row formatted on the closing thread); the same bytes."""
+    full = _numeric(9000, seed=27)
+    expected, path = csvwrite.csv_bytes(full), tmp_path / "r.csv"
+    stream = csvstream.CSVStream(path, full)
+    stream.commit(9000)
+    assert not stream._writer_ends
+    assert _within(10, lambda: _size(stream._tmp) == len(expected))
+    stream.close(9000)
+    assert stream._writer_ends and stream.stats["tail_rows"] == 0
+    assert path.read_bytes() == expected and os.listdir(tmp_path) == ["r.csv"]
+
+
 @pytest.mark.parametrize("where", [[8000], [100, 8000], [100]])
 def test_a_shared_rest_names_the_tables_first_non_finite_value(tmp_path, where):
     """A NaN in the part the closing thread takes from the back, in the writer's part too, or

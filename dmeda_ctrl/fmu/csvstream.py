@@ -210,7 +210,8 @@ class CSVStream:
         its own thread while the caller goes on (a run builds its result meanwhile); the rename
         is the commit: an :meth:`abort` after it leaves the whole table in place.  When much is
         left, the writer goes on from the front and :meth:`close` takes the rest from the back
-        (as it always shares a long rest) and renames the file.  With the
+        (as it always shares a long rest) and renames the file, unless little is left by then:
+        that is the writer's too, the rename included.  With the
         Python writer, or a target staged by an :class:`~dmeda_ctrl.io.OutputFiles`
         transaction, nothing happens here: :meth:`close` does it all.
 
@@ -293,10 +294,13 @@ class CSVStream:
         formats and that part's text.  Little left is all the writer's (stopped here, nothing
         formatted); more, this thread takes a block at a time from the back while the writer
         goes on from the front, until they meet: neither waits for the other, whenever this
-        thread begins (after a commit, the writer has gone on meanwhile)."""
+        thread begins (after a commit, the writer has gone on meanwhile: what it has not taken is
+        asked again, and if it is little now, it is the writer's after all)."""
         writer = self._writer
         if not isinstance(writer, _CWriter):
             return rows, []
+        if self._committed >= 0 and not self._writer_ends:
+            self._writer_ends = writer.commit(rows, os.fsencode(self._path)) == rows
         if self._writer_ends if self._committed >= 0 else writer.end(rows) == rows:
             return rows, []  # all the writer's (and a commit's rename: close() reads how it went)
         blocks, end = [], rows
