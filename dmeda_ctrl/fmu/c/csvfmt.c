@@ -163,8 +163,9 @@ static uint64_t shortest(uint64_t bits, int *K) {
         }
     } else if (r > delta) {
         goto one_more_digit;
-    } else { /* the candidate sig 1000 is x's floor (even) or one above: x is inside when its
-                floor is odd, or when it is the candidate itself and the ends are included */
+    } else { /* the lower end x has the candidate sig 1000 (even) or one less as its floor: x is
+                below the candidate when that floor is odd, or is it when x is an integer; the
+                candidate is inside then, the ends included (c even) for x itself */
         int parity = scaled_parity(g, two_c - 1, beta, &x_integer);
         if (!(parity | (x_integer & closed))) goto one_more_digit;
     }
