@@ -299,9 +299,13 @@ class CSVStream:
         writer = self._writer
         if not isinstance(writer, _CWriter):
             return rows, []
-        if self._committed >= 0 and not self._writer_ends:
-            self._writer_ends = writer.commit(rows, os.fsencode(self._path)) == rows
-        if self._writer_ends if self._committed >= 0 else writer.end(rows) == rows:
+        if self._committed < 0:
+            ends = writer.end(rows) == rows
+        elif not self._writer_ends:  # shared at the commit: what is left now may be little
+            ends = self._writer_ends = writer.commit(rows, os.fsencode(self._path)) == rows
+        else:
+            ends = True
+        if ends:
             return rows, []  # all the writer's (and a commit's rename: close() reads how it went)
         blocks, end = [], rows
         while not writer.failed() and (first := writer.steal()) >= 0:  # failed: reported after
