@@ -84,9 +84,10 @@ def run_dmeda(
     dict
         ``cpu_seconds``, ``wall_seconds`` (the stepping loop; CPU of all threads),
         ``run_cpu_seconds``, ``run_wall_seconds`` (the whole :meth:`System.run`, the CSV's
-        rename included), ``result_seconds`` (building the result after the loop), ``steps``, ``values`` (connected sources' histories); with *csv*
-        ``csv_cpu_seconds``, ``csv_columns`` and ``csv_rows``; with *stream* ``stream``
-        (the writer's facts, ``meta["csv"]``).
+        rename included), ``result_seconds`` (building the result after the loop), ``steps``,
+        ``values`` (connected sources' histories); with *csv* ``csv_cpu_seconds``,
+        ``csv_columns`` and ``csv_rows``; with *stream* ``stream`` (the writer's facts,
+        ``meta["csv"]``).
     """
     blocks = [FMUBlock(n, p, interface="CS") for n, p in spec.fmus.items()]
     with System(blocks, spec.connections, start=dict(spec.start), options=SystemOptions()) as s:
