@@ -34,7 +34,7 @@ import numpy as np
 
 from dmeda_ctrl.errors import AlgebraicLoopError
 
-from .blocks import Block
+from .block_base import Block
 
 __all__ = ["AlgebraicLoop", "LoopSolver", "find_algebraic_loop", "find_loops", "unit_names", "unit_order"]
 

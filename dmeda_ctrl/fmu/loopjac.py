@@ -23,7 +23,8 @@ from xml.etree import ElementTree
 import casadi as ca
 import numpy as np
 
-from .blocks import Block, FMUBlock
+from .block_base import Block
+from .blocks import FMUBlock
 from .native import NativeBlock
 
 __all__ = ["ChainJacobian", "chain_jacobian"]

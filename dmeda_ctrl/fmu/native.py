@@ -24,7 +24,7 @@ from dmeda_ctrl.errors import FMUInputError, ModelError
 from dmeda_ctrl.models.evaluate import BufferedFunction
 from dmeda_ctrl.models.integrators import rk4_expr
 
-from .blocks import Block, Port, _noop3
+from .block_base import Block, Port, _noop3
 from .values import VariableInfo, check_value
 
 __all__ = ["DISCRETIZATIONS", "NativeBlock", "SignalBlock"]

@@ -18,7 +18,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from .algebraic import AlgebraicLoop, LoopSolver, find_loops, unit_names, unit_order
-from .blocks import Block, _noop2
+from .block_base import Block, _noop2
 from .loopjac import chain_jacobian
 from .native import NativeBlock, SignalBlock
 

@@ -19,7 +19,8 @@ from dmeda_ctrl._lazy import moved_names
 from dmeda_ctrl.errors import FMUInputError
 
 from .adapter import FMUStop
-from .blocks import Block, FMUBlock
+from .block_base import Block
+from .blocks import FMUBlock
 from .cloop import CompiledLoop, compiled_loop
 from .csvstream import CSVStream
 from .events import MEIntegrator

@@ -57,7 +57,8 @@ import numpy as np
 from dmeda_ctrl.errors import FMUInputError
 from dmeda_ctrl.io import atomic_path, check_output_file
 
-from .blocks import Block, FMUBlock
+from .block_base import Block
+from .blocks import FMUBlock
 from .reader import _select_interface
 from .ssp_nested import SspConnector, SspSystem, check_structure, connector_values, covered, extra_connectors
 from .ssp_values import NAMESPACES

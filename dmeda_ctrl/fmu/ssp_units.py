@@ -36,7 +36,8 @@ import casadi as ca
 
 from dmeda_ctrl.errors import FMUInputError
 
-from .blocks import Block, FMUBlock, Port
+from .block_base import Block, Port
+from .blocks import FMUBlock
 from .native import NativeBlock
 from .ssp_values import child, children
 from .units import BaseUnit, parse_unit

@@ -75,7 +75,8 @@ from dmeda_ctrl.limits import check_limit
 from dmeda_ctrl.options import require_choice, require_positive
 
 from .algebraic import find_algebraic_loop, find_loops
-from .blocks import Block, FMUBlock
+from .block_base import Block
+from .blocks import FMUBlock
 from .events import SOLVERS
 from .native import NativeBlock, SignalBlock
 from .results import SystemResult, result_format

@@ -55,7 +55,8 @@ from dmeda_ctrl.errors import ConfigError, FMUInputError
 from dmeda_ctrl.io import read_text_file
 from dmeda_ctrl.options import check_unknown
 
-from .blocks import Block, FMUBlock
+from .block_base import Block
+from .blocks import FMUBlock
 from .master import controller_block
 from .ssp import read_ssp
 from .ssp_units import check_units, conversion_blocks
