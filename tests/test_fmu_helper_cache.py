@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import logging
 import os
+import re
 import shutil
 import struct
 import subprocess
@@ -333,3 +334,23 @@ def test_helper_cache_an_invalid_cap_is_an_error_naming_it(monkeypatch, tmp_path
     with pytest.raises(ConfigError, match="DMEDA_CACHE_MAX_BYTES must be an integer number of bytes"):
         helper_cache.load_helper(cc, "cloop.c", "the loop")
     assert not (cache_root / helper_cache.CACHE_KIND).exists()
+
+
+def test_helper_cache_refuses_old_c_a_newer_compiler_would_refuse(monkeypatch, tmp_path, cache_root):
+    """A helper calling a function it never declared (``rename`` without ``<stdio.h>``, as the
+    CSV writer once did) is refused with the compiler's reason, as GCC 14 and Clang 16 refuse
+    it: an older compiler only warned, and the helper built here failed to build there, its
+    caller silently on the Python fallback.  Without the strict flags the same source builds."""
+    sources = tmp_path / "c"
+    sources.mkdir()
+    (sources / "old.c").write_text("int dmeda_old(const char *a, const char *b) { return rename(a, b); }\n")
+    monkeypatch.setattr(helper_cache, "_C_DIR", sources)
+    cc = build.find_compiler()
+    said = helper_cache.load_helper(cc, "old.c", "the old helper")
+    assert isinstance(said, str) and said.startswith("compiling the old helper failed: ")
+    assert re.search(r"implicit declaration of function|undeclared( library)? function", said)  # GCC | Clang
+    assert "rename" in said
+    lenient = tuple(f for f in helper_cache.FLAGS if f not in helper_cache.STRICT_C)
+    monkeypatch.setattr(helper_cache, "FLAGS", lenient)
+    lib = helper_cache.load_helper(cc, "old.c", "the old helper")
+    assert not isinstance(lib, str) and hasattr(lib, "dmeda_old")

@@ -37,7 +37,7 @@ from .description import (
     model_description_xml,
 )
 from .helper_cache import first_error as _first_error
-from .helper_cache import load_helper
+from .helper_cache import STRICT_C, load_helper
 from .spec import ModelSpec
 
 __all__ = [
@@ -385,6 +385,7 @@ def compile_library(main: Path, output: Path) -> Path:
         "-O2",
         "-fvisibility=hidden",
         "-Wno-unused-function",
+        *STRICT_C,
         f"-I{fmi_header_dir()}",
         f"-I{main.parent}",
         str(main),

@@ -58,6 +58,7 @@ __all__ = [
     "CACHE_KIND",
     "SWITCH",
     "FLAGS",
+    "STRICT_C",
     "cache_enabled",
     "compiler_identity",
     "entry_name",
@@ -69,8 +70,17 @@ __all__ = [
 CACHE_KIND = "fmu-helpers"
 #: Environment variable that switches the cache off when ``0``.
 SWITCH = "DMEDA_FMU_HELPER_CACHE"
+#: What GCC 14 and Clang 16 refuse in old C by default, refused with any compiler: a helper or
+#: an FMU that builds here builds with them too (older compilers only warn, and a helper a
+#: newer compiler could not build would fall back to Python).
+STRICT_C: tuple[str, ...] = (
+    "-Werror=implicit-function-declaration",
+    "-Werror=implicit-int",
+    "-Werror=int-conversion",
+    "-Werror=incompatible-pointer-types",
+)
 #: Compiler flags of every helper (part of the key).
-FLAGS: tuple[str, ...] = ("-shared", "-fPIC", "-O2", "-pthread")
+FLAGS: tuple[str, ...] = ("-shared", "-fPIC", "-O2", "-pthread", *STRICT_C)
 
 _C_DIR = Path(__file__).with_name("c")
 _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.MULTILINE)

@@ -29,6 +29,7 @@
 #include <fcntl.h>
 #include <sched.h>
 #include <stddef.h>
+#include <stdio.h> /* rename */
 #include <sys/stat.h>
 #include <sys/types.h>
 
