@@ -36,8 +36,8 @@ from .description import (
     interface_name,
     model_description_xml,
 )
-from .helper_cache import first_error as _first_error
 from .helper_cache import STRICT_C, load_helper
+from .helper_cache import first_error as _first_error
 from .spec import ModelSpec
 
 __all__ = [
