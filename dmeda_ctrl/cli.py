@@ -50,6 +50,7 @@ from typing import Any, NoReturn, TextIO
 from ._version import __version__
 from .errors import CompilerWarning, DmedaError, is_input_error
 from .io import JSON_SCHEMA, OutputFiles, clean_stale_fmu_folders, dumps_json, versions
+from .reference_table import suggest
 from .registry import Registry
 
 __all__ = [
@@ -104,7 +105,10 @@ class ArgumentParser(argparse.ArgumentParser):
 
     Any argument that starts with ``-`` followed by a digit or a point (``-1``, ``-1,0``,
     ``-.5``), or that is ``-inf``/``-nan``, is taken as a value, so ``--start -1,0`` and
-    ``--dt -inf`` reach the option's own check.
+    ``--dt -inf`` reach the option's own check.  An option is only its whole name: a prefix
+    is not taken for the one option it begins (``--out``, the output folder of ``sweep``,
+    would be ``track``'s ``--output``, the controlled state); an unknown option is named with
+    the closest of the chosen command's ("did you mean").
 
     Parameters
     ----------
@@ -113,8 +117,44 @@ class ArgumentParser(argparse.ArgumentParser):
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = re.compile(r"^-(\.?\d|inf(inity)?$|nan$)", re.IGNORECASE)
+
+    def parse_args(self, args: Sequence[str] | None = None, namespace: Any = None) -> Any:  # type: ignore[override]
+        """As :meth:`argparse.ArgumentParser.parse_args`; arguments left over are refused by the
+        chosen (sub)command's parser, an unknown option with the closest of its options.
+
+        Parameters
+        ----------
+        args : sequence of str, optional
+            The arguments (default ``sys.argv[1:]``).
+        namespace : argparse.Namespace, optional
+            Where to store them.
+
+        Returns
+        -------
+        argparse.Namespace
+            The parsed arguments.
+        """
+        parsed, extras = self.parse_known_args(args, namespace)
+        if extras:
+            chosen = self._chosen(parsed)
+            known = [o for a in chosen._actions for o in a.option_strings if o.startswith("--")]
+            first = next((e.split("=", 1)[0] for e in extras if e.startswith("--")), None)
+            hint = suggest(first, known) if first else ""
+            chosen.error(f"unrecognized arguments: {' '.join(extras)}{hint}")
+        return parsed
+
+    def _chosen(self, parsed: argparse.Namespace) -> argparse.ArgumentParser:
+        """The innermost parser of the subcommands named in *parsed* (this one without any)."""
+        parser: argparse.ArgumentParser = self
+        while True:
+            subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+            name = getattr(parsed, subs[0].dest, None) if subs else None
+            if not subs or name not in subs[0].choices:
+                return parser
+            parser = subs[0].choices[name]
 
     def error(self, message: str) -> NoReturn:
         """Print *message* as one line and exit with status 2.

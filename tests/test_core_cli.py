@@ -219,3 +219,37 @@ def test_a_compiler_that_fails_silently_is_named_not_a_question_mark(tmp_path, m
         "dmeda track: warning: compiled code unavailable (compilation failed: /bin/false exited with "
         "status 1 and printed nothing); running slower without it (set CC to a working C compiler)"
     ]
+
+
+@pytest.mark.parametrize(
+    ("argv", "said"),
+    [
+        # a prefix is not taken for the one option it begins: track's --output is a state
+        (
+            ["track", "--model", "dcmotor", "--out", "tr"],
+            "dmeda track: error: unrecognized arguments: --out tr; did you mean '--output'?",
+        ),
+        # the hint comes from the innermost command's options
+        (
+            ["fmu", "cosim", "--system", "s.toml", "--dur"],
+            "dmeda fmu cosim: error: unrecognized arguments: --dur; did you mean '--duration'?",
+        ),
+        (
+            ["track", "--durat=1"],
+            "dmeda track: error: unrecognized arguments: --durat=1; did you mean '--duration'?",
+        ),
+        (["track", "--frobnicate"], "dmeda track: error: unrecognized arguments: --frobnicate"),
+    ],
+)
+def test_an_option_is_its_whole_name_and_an_unknown_one_gets_the_closest(argv, said, capsys):
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.err == said + "\n" and captured.out == ""
+
+
+def test_combined_short_flags_still_work(capsys):
+    """Abbreviations off does not take ``-vq`` apart wrongly: both flags are set."""
+    from dmeda_ctrl.cli import build_parser
+
+    args = build_parser().parse_args(["-vq", "track", "--model", "dcmotor"])
+    assert args.verbose and args.quiet and args.command == "track"
