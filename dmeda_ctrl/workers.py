@@ -58,12 +58,19 @@ class WatchedProcessPool(ProcessPoolExecutor):
     def stop(self, grace: float = STOP_GRACE_S) -> None:
         """Cancel the queued tasks and end the workers now (running tasks are lost).
 
+        When it returns, every task submitted is done: cancelled, or failed with
+        :class:`~concurrent.futures.process.BrokenProcessPool` (those a worker had taken).
+
         Parameters
         ----------
         grace : float
-            Seconds a worker has to end on SIGTERM before it is killed.
+            Seconds a worker has to end on SIGTERM before it is killed (and, after that, the
+            pool's manager thread to settle the tasks).
         """
         processes = list((getattr(self, "_processes", None) or {}).values())
+        # the manager thread cancels the queued tasks and fails the taken ones, after the
+        # shutdown below has dropped the executor's reference to it: kept here to wait for it
+        manager = getattr(self, "_executor_manager_thread", None)
         self.shutdown(wait=False, cancel_futures=True)
         for proc in processes:
             if proc.is_alive():
@@ -74,6 +81,8 @@ class WatchedProcessPool(ProcessPoolExecutor):
             if proc.is_alive():
                 proc.kill()
                 proc.join(grace)
+        if manager is not None:
+            manager.join(grace)
 
     def __exit__(
         self,

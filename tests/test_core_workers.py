@@ -98,6 +98,26 @@ def test_a_pool_left_on_an_exception_ends_its_workers_at_once():
     assert [p for p in pids if _alive(p)] == [], "a worker outlived its pool"
 
 
+def test_every_task_is_settled_when_the_block_is_left():
+    """When the block has been left, every task is cancelled or failed: the pool's manager
+    thread settles them, and stop() waits for it.  Without the wait, 5 of 30 such blocks left
+    tasks still running (pending) in a direct count; ten blocks here, each must be settled."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    from dmeda_ctrl.workers import process_pool
+
+    for _ in range(10):
+        with pytest.raises(KeyboardInterrupt), process_pool(2) as pool:
+            for _ in range(4):
+                pool.submit(os.getpid).result()
+            futures = [pool.submit(_hold, 30.0) for _ in range(8)]
+            time.sleep(0.05)
+            raise KeyboardInterrupt
+        assert all(f.done() for f in futures)  # a cancelled future is done too
+        taken = [f for f in futures if not f.cancelled()]
+        assert taken and all(isinstance(f.exception(), BrokenProcessPool) for f in taken)
+
+
 def test_pool_workers_ignore_sigint():
     """Ctrl-C reaches the whole process group: a worker ignores it (the parent stops the pool)."""
     from dmeda_ctrl.workers import process_pool
