@@ -421,7 +421,11 @@ def test_export_model_controller_runs_against_the_toolbox_loop(cli, tmp_path):
             ["--model", "{plants}:p_controlled_msd", "--kind", "plant"],
             "not an ADRC loop: it has no separate plant",
         ),
-        (["--model", "cartpole", "--kind", "model"], "--model FILE.py:FUNC goes with --kind model"),
+        (
+            ["--model", "cartpole", "--kind", "model"],
+            "--kind model exports what --model FILE.py:FUNC returns, as it is; the built-in 'cartpole' is "
+            "exported with --kind plant, closed-loop or controller",
+        ),
         (["--model", "{plants}:msd", "--set", "k=3"], "--kind model exports what FUNC returns as it is"),
         (["--model", "cartpole", "--kind", "plant", "--set", "M=x"], "--set M=x: not a number"),
         (["--model", "cartpole", "--set", "M=-1"], "M"),

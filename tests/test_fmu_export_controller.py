@@ -163,7 +163,8 @@ def test_controller_fmu_refuses_a_loop_with_delay(tmp_path):
 
 def test_cli_model_and_kind_conflict_exits_2(cli, tmp_path):
     proc = cli("fmu", "export", "--kind", "model", "--out", str(tmp_path / "m.fmu"))
-    assert proc.returncode == 2 and "--model FILE.py:FUNC goes with --kind model" in proc.stderr
+    assert proc.returncode == 2 and "--kind model exports what --model FILE.py:FUNC returns" in proc.stderr
+    assert "the robot is exported with --kind plant, closed-loop or controller" in proc.stderr
     proc = cli("fmu", "export", "--kind", "plant", "--model", "x.py:f", "--out", str(tmp_path / "m.fmu"))
     assert proc.returncode == 2 and not list(tmp_path.iterdir())
 

@@ -234,7 +234,11 @@ def _export(args: argparse.Namespace) -> int:
     ml = model_from_args(args) if robot else None  # the robot's configuration with its --set parameters
     kind = args.kind or ("model" if not robot and ":" in args.model else "plant")
     if kind == "model" and (robot or ":" not in args.model):
-        raise FMUInputError("--model FILE.py:FUNC goes with --kind model (or no --kind)")
+        which = "the robot" if robot else f"the built-in {args.model!r}"
+        raise FMUInputError(
+            f"--kind model exports what --model FILE.py:FUNC returns, as it is; {which} is exported "
+            "with --kind plant, closed-loop or controller"
+        )
     check_export_options(
         kind,
         period=args.period,
