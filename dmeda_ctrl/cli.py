@@ -585,7 +585,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help, --version, usage errors
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     verbose = bool(getattr(args, "verbose", False))
-    prog = f"dmeda {args.command}"
+    prog = parser._chosen(args).prog  # "dmeda fmu cosim": the command as its usage errors name it
     with _sigterm_as_interrupt(), _plain_warnings(prog):
         try:
             clean_stale_fmu_folders()

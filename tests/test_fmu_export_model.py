@@ -265,7 +265,7 @@ def test_a_model_whose_derivative_is_nan_fails_in_one_plain_line(tmp_path, capfd
         err = capfd.readouterr().err
         assert len(err.splitlines()) == 1, err
         assert err.startswith(
-            "dmeda fmu: error: nan.fmu: FMPy simulation failed (CVode error (code -4): At t = 0"
+            "dmeda fmu simulate: error: nan.fmu: FMPy simulation failed (CVode error (code -4): At t = 0"
         )
         assert "[ERROR]" not in err and "cvode.c" not in err and "corrector convergence test failed" in err
     # the co-simulation master's CVODE (a system of this one FMU): the same, one line
@@ -274,5 +274,5 @@ def test_a_model_whose_derivative_is_nan_fails_in_one_plain_line(tmp_path, capfd
     assert main(["fmu", "cosim", "--system", str(system), "--solver", "cvode"]) == 1
     err = capfd.readouterr().err
     assert len(err.splitlines()) == 1, err
-    assert err.startswith("dmeda fmu: error: CVODE failed at t = 0 s (CVode error (code -4): At t = 0")
+    assert err.startswith("dmeda fmu cosim: error: CVODE failed at t = 0 s (CVode error (code -4): At t = 0")
     assert "[ERROR]" not in err and "cvode.c" not in err
