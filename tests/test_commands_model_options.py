@@ -7,7 +7,8 @@ import argparse
 
 import pytest
 
-from dmeda_ctrl.cli import build_parser, nonnegative_int, positive_float
+from dmeda_ctrl.cli import build_parser
+from dmeda_ctrl.commands.argtypes import nonnegative_int, positive_float
 from dmeda_ctrl.commands.model_options import (
     DEFAULT_DISCRETISATION,
     DEFAULT_FORM,

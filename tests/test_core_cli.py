@@ -10,7 +10,7 @@ from contextlib import redirect_stdout
 import pytest
 
 from dmeda_ctrl import __version__
-from dmeda_ctrl.cli import COMMANDS, emit, main, parse_point
+from dmeda_ctrl.cli import COMMANDS, emit, main
 from dmeda_ctrl.io import JSON_SCHEMA
 
 
@@ -92,15 +92,6 @@ def test_emit_text_default():
     with redirect_stdout(buf):
         emit(argparse.Namespace(json=False), {"a": 1})
     assert buf.getvalue() == "a: 1\n"
-
-
-def test_parse_point():
-    assert parse_point("3,4") == (3, 4)
-    assert parse_point("1, 2, 3") == (1, 2, 3)
-    with pytest.raises(argparse.ArgumentTypeError, match="X,Y"):
-        parse_point("1")
-    with pytest.raises(argparse.ArgumentTypeError, match="integers"):
-        parse_point("a,b")
 
 
 def test_quiet_silences_progress(tmp_path, capsys):

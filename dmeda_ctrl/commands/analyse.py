@@ -23,10 +23,11 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ..cli import ArgumentParser, add_input_file, emit, finite_float, positive_float
+from ..cli import ArgumentParser, add_input_file, emit
 from ..errors import AnalysisError
 from . import config_from_args
 from .analyse_sampled import add_sampled_arguments, add_sampling_parser, check_sampled_arguments
+from .argtypes import finite_float, positive_float
 from .model_options import (
     RobotOption,
     add_model_arguments,

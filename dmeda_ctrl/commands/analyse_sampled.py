@@ -11,8 +11,9 @@ import argparse
 import math
 from typing import TYPE_CHECKING, Any
 
-from ..cli import add_output_file, emit, positive_float
+from ..cli import add_output_file, emit
 from ..errors import AnalysisError
+from .argtypes import positive_float
 from .model_options import DISCRETISATIONS, add_period_arguments, period_settings
 
 if TYPE_CHECKING:  # models.entry loads CasADi: not for the parser

@@ -19,10 +19,11 @@ import argparse
 import sys
 from typing import Any
 
-from ..cli import add_output_folder, emit, info, nonnegative_int, positive_int
+from ..cli import add_output_folder, emit, info
 from ..errors import ConfigError
 from ..io import check_output_directory
 from ..limits import check_limit
+from .argtypes import nonnegative_int, positive_int
 
 HELP = "reproduce the paper's tables and figures (Table 1, Figs. 7-11, Table 2) beside the paper's numbers"
 

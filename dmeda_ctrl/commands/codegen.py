@@ -28,9 +28,10 @@ import argparse
 import tempfile
 from typing import Any
 
-from ..cli import add_output_folder, emit, finite_float, positive_float
+from ..cli import add_output_folder, emit
 from ..errors import CodegenError, ConfigError, ModelError
 from ..io import check_output_directory
+from .argtypes import finite_float, positive_float
 from .model_options import (
     add_model_arguments,
     add_period_arguments,

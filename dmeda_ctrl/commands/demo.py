@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from ..cli import add_output_folder, emit, info, nonnegative_int
+from ..cli import add_output_folder, emit, info
 from . import config_from_args
+from .argtypes import nonnegative_int
 
 HELP = "run the whole pipeline end to end and write its results into a folder"
 

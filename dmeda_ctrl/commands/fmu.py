@@ -25,16 +25,10 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ..cli import (
-    ArgumentParser,
-    _common_options,
-    add_output_file,
-    emit,
-    nonnegative_float,
-    positive_float,
-)
+from ..cli import ArgumentParser, _common_options, add_output_file, emit
 from ..errors import FMUInputError
 from . import config_from_args
+from .argtypes import nonnegative_float, positive_float
 from .fmu_cosim import compare_native, discrete_controller
 from .fmu_system import check_result_file, output_arguments, run_system, show_value, write_csv
 from .model_options import (

@@ -11,8 +11,9 @@ import argparse
 import sys
 from typing import Any
 
-from ..cli import add_output_file, emit, positive_float, positive_int
+from ..cli import add_output_file, emit
 from ..errors import FMUInputError
+from .argtypes import positive_float, positive_int
 
 __all__ = [
     "output_arguments",

@@ -21,11 +21,11 @@ import argparse
 import math
 from typing import TYPE_CHECKING, Any
 
-from ..cli import finite_float, nonnegative_int, positive_float
 from ..errors import ConfigError, ModelError
 from ..models.choices import FORMS as DISCRETE_FORMS
 from ..models.choices import METHODS, MODEL_NAMES
 from . import config_from_args
+from .argtypes import finite_float, nonnegative_int, positive_float
 
 if TYPE_CHECKING:  # models.entry and models.user_model load CasADi: imported when a command runs
     from ..models.entry import ModelLoop

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import argparse
 
-from ..cli import emit, nonnegative_int, positive_int
+from ..cli import emit
 from ..errors import ConfigError
 from ..limits import check_limit
+from .argtypes import nonnegative_int, positive_int
 
 HELP = "minimise a continuous test function (paper Table 1 / Fig. 7) with DE-MMACO or a baseline"
 

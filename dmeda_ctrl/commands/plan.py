@@ -26,17 +26,9 @@ import json
 from collections.abc import Callable
 from typing import Any
 
-from ..cli import (
-    add_input_file,
-    add_output_file,
-    emit,
-    nonnegative_float,
-    nonnegative_int,
-    parse_point,
-    positive_float,
-    positive_int,
-)
+from ..cli import add_input_file, add_output_file, emit
 from ..errors import ConfigError
+from .argtypes import nonnegative_float, nonnegative_int, parse_point, positive_float, positive_int
 
 HELP = "plan a path on a grid map (DE-MMACO, MMAS, IACO, PSO-RRT, A*) or run a Moving AI scenario file"
 

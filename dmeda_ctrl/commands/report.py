@@ -14,8 +14,9 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING, Any
 
-from ..cli import add_output_folder, emit, finite_float
+from ..cli import add_output_folder, emit
 from ..errors import ModelError
+from .argtypes import finite_float
 from .model_options import RobotOption, add_model_arguments, check_robot_options, model_from_args
 
 if TYPE_CHECKING:

@@ -35,11 +35,12 @@ import sys
 import time
 from typing import Any
 
-from ..cli import add_input_file, add_output_file, emit, nonnegative_int
+from ..cli import add_input_file, add_output_file, emit
 from ..config import ESOGains
 from ..errors import ConfigError
 from ..limits import check_limit
 from ..models.choices import ROBOT_DURATION as _DEFAULT_DURATION
+from .argtypes import nonnegative_int
 from .model_options import (
     DISCRETISATIONS,
     RobotOption,
