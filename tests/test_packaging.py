@@ -391,3 +391,53 @@ def test_the_core_layer_lists_every_core_module_and_the_readme_names_the_same(pr
     readme = (root / "README.md").read_text(encoding="utf-8")
     diagram = readme.split("\ncore      ", 1)[1].split("```", 1)[0]
     assert sorted(re.findall(r"[A-Za-z_]+", diagram)) == sorted(core)
+
+
+#: Standard-library modules newer than the oldest Python the project supports (3.10):
+#: tomllib came with 3.11.
+_NEWER_STDLIB = frozenset({"tomllib"})
+
+
+def _guarded_by_version(node: object, parents: dict) -> bool:
+    """Whether *node* sits in the body of an ``if sys.version_info >= (...)`` block."""
+    import ast
+
+    while node in parents:
+        parent = parents[node]
+        if (
+            isinstance(parent, ast.If)
+            and node in parent.body
+            and "sys.version_info" in ast.unparse(parent.test)
+        ):
+            return True
+        node = parent
+    return False
+
+
+def test_every_module_imports_on_the_oldest_supported_python() -> None:
+    """A standard-library module newer than ``requires-python`` is imported only behind a version
+    test, with its backport otherwise (``tomli`` for ``tomllib``): CI runs one Python, so an
+    unguarded ``import tomllib`` (the system files' reader had one) would break ``dmeda fmu
+    cosim --system`` on 3.10 unseen."""
+    import ast
+
+    import dmeda_ctrl.analysis
+    import dmeda_ctrl.models
+    import dmeda_ctrl.planners
+
+    roots = {
+        Path(p)
+        for pkg in (dmeda_ctrl, dmeda_ctrl.models, dmeda_ctrl.planners, dmeda_ctrl.analysis)
+        for p in pkg.__path__
+    }
+    unguarded = []
+    for path in sorted(f for root in roots for f in root.rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        parents = {child: node for node in ast.walk(tree) for child in ast.iter_child_nodes(node)}
+        for node in ast.walk(tree):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+            names += [node.module] if isinstance(node, ast.ImportFrom) and node.module else []
+            for name in names:
+                if name.split(".")[0] in _NEWER_STDLIB and not _guarded_by_version(node, parents):
+                    unguarded.append(f"{path.name}:{node.lineno} imports {name}")
+    assert unguarded == []

@@ -45,11 +45,15 @@ the file, and problems are one-line
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import tomllib
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
 
 from dmeda_ctrl.errors import ConfigError, FMUInputError
 from dmeda_ctrl.io import read_text_file
