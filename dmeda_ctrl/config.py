@@ -26,14 +26,13 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
 from .errors import ConfigError
-from .io import read_text_file
+from .io import read_toml_file
 from .layouts import Layout, layout
 from .options import (
     as_float_tuple,
@@ -43,11 +42,6 @@ from .options import (
     require_in_range,
     require_positive,
 )
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
 
 __all__ = [
     "RobotParameters",
@@ -513,13 +507,7 @@ def load_config(path: str | os.PathLike[str]) -> Config:
     p = Path(path)
     if not os.path.lexists(p):
         raise FileNotFoundError(f"configuration file not found: {p}")
-    text = read_text_file(p, "configuration file", error=ConfigError)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: invalid TOML: {exc}") from None
-    except RecursionError:
-        raise ConfigError(f"{p}: invalid TOML: nested too deeply") from None
+    data = read_toml_file(p, "configuration file", error=ConfigError)
     try:
         return config_from_dict(data)
     except ConfigError as exc:

@@ -19,7 +19,6 @@ import dataclasses
 import difflib
 import math
 import os
-import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,14 +27,9 @@ from typing import Any
 import casadi as ca
 
 from dmeda_ctrl.errors import ModelError
-from dmeda_ctrl.io import read_text_file
+from dmeda_ctrl.io import read_toml_file
 from dmeda_ctrl.layouts import Layout, Signal, layout
 from dmeda_ctrl.options import require_finite
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
 
 __all__ = [
     "NamedModel",
@@ -433,13 +427,7 @@ def load_model_config(path: str | os.PathLike[str]) -> ModelConfig:
         Unreadable file, invalid TOML, unknown sections or keys, tables of the wrong type.
     """
     p = Path(path)
-    text = read_text_file(p, "configuration file", error=ModelError)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelError(f"{p}: invalid TOML: {exc}") from None
-    except RecursionError:
-        raise ModelError(f"{p}: invalid TOML: nested too deeply") from None
+    data = read_toml_file(p, "configuration file", error=ModelError)
     for key, value in data.items():
         if key not in _SECTIONS:
             raise ModelError(f"{p}: unknown section [{key}]{_hint(key, _SECTIONS)}")

@@ -195,7 +195,8 @@ def test_toml_values_of_every_kind_read_back_with_a_toml_parser():
 
     Written against a mutation-run survivor of dmeda_ctrl/config.py.
     """
-    from dmeda_ctrl.config import _toml_value, tomllib
+    from dmeda_ctrl.config import _toml_value
+    from dmeda_ctrl.io.inputs import tomllib  # tomli on 3.10
 
     for value in (True, False, 3, -7, 2.5, 1e-12, 'a "quoted" \\ path', [1.0, 2.0], [True, 2, "x"]):
         assert tomllib.loads(f"x = {_toml_value(value)}")["x"] == value

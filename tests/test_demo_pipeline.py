@@ -7,9 +7,10 @@ import json
 
 import pytest
 
-from dmeda_ctrl.config import default_config, tomllib
+from dmeda_ctrl.config import default_config
 from dmeda_ctrl.demo.pipeline import STAGES, headline, run_demo
 from dmeda_ctrl.errors import ConfigError, OutputPathError
+from dmeda_ctrl.io.inputs import tomllib  # tomli on 3.10
 
 
 def test_the_config_stage_alone_writes_the_configuration_and_the_summary(tmp_path):

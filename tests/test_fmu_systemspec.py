@@ -29,7 +29,7 @@ def test_a_toml_system_file_is_read_into_a_spec_without_opening_its_fmus(tmp_pat
     assert spec.parameters == {"plant.mass": 20.0} and spec.start == {"plant.v": 0.5}
     # the SSP-only tables stay empty for a TOML file
     assert spec.bindings == spec.units == spec.unit_definitions == spec.transformations == {}
-    with pytest.raises(FMUInputError, match=r"^bad.toml: not valid TOML"):
+    with pytest.raises(FMUInputError, match=r"^bad.toml: invalid TOML: "):
         (tmp_path / "bad.toml").write_text("[fmus\n")
         read_system_file(tmp_path / "bad.toml")
 

@@ -13,7 +13,7 @@ import pytest
 
 from dmeda_ctrl.errors import ConfigError
 from dmeda_ctrl.io import inputs
-from dmeda_ctrl.io.inputs import loads_json, read_bytes_file, read_json_file, read_text_file
+from dmeda_ctrl.io.inputs import loads_json, read_bytes_file, read_json_file, read_text_file, read_toml_file
 
 
 class _MyError(Exception):
@@ -165,3 +165,31 @@ def test_a_leading_byte_order_mark_is_dropped(tmp_path):
     assert read_json_file(tmp_path / "bom.json") == {"a": 1}
     (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf[robot]\nmass = 21.5\n")
     assert load_config(tmp_path / "bom.toml").robot.mass == 21.5
+
+
+class _TomlError(ValueError):
+    """The caller's error type."""
+
+
+def test_toml_files_parse_and_refuse_with_the_callers_error_naming_the_file(tmp_path):
+    """The tables of a TOML file; invalid TOML, TOML nested deeper than the parser goes, and a
+    file that cannot be read or decoded raise the caller's error, naming the file (its path, or
+    the label the caller gives)."""
+    good = tmp_path / "good.toml"
+    good.write_text('[a]\nx = 1.5\nname = "é"\n', encoding="utf-8")
+    assert read_toml_file(good, error=_TomlError) == {"a": {"x": 1.5, "name": "é"}}
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[a\n")
+    with pytest.raises(_TomlError, match=rf"^{bad}: invalid TOML: "):
+        read_toml_file(bad, error=_TomlError)
+    with pytest.raises(_TomlError, match=r"^bad\.toml: invalid TOML: "):
+        read_toml_file(bad, error=_TomlError, label="bad.toml")
+    deep = tmp_path / "deep.toml"
+    deep.write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
+    with pytest.raises(_TomlError, match=r"^deep\.toml: invalid TOML: nested too deeply$"):
+        read_toml_file(deep, error=_TomlError, label="deep.toml")
+    (tmp_path / "latin1.toml").write_bytes(b'x = "\xe9"\n')
+    with pytest.raises(_TomlError, match="latin1.toml"):
+        read_toml_file(tmp_path / "latin1.toml", "system file", error=_TomlError)
+    with pytest.raises(_TomlError):
+        read_toml_file(tmp_path / "missing.toml", error=_TomlError)

@@ -45,18 +45,12 @@ the file, and problems are one-line
 from __future__ import annotations
 
 import os
-import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
-
 from dmeda_ctrl.errors import ConfigError, FMUInputError
-from dmeda_ctrl.io import read_text_file
+from dmeda_ctrl.io import read_toml_file
 from dmeda_ctrl.options import check_unknown
 
 from .block_base import Block
@@ -157,10 +151,7 @@ def read_system_file(path: str | os.PathLike[str]) -> SystemSpec:
     if path.suffix.lower() in (".ssd", ".ssp"):
         return read_ssp(path)
     try:
-        text = read_text_file(path, "system file", error=FMUInputError)
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise FMUInputError(f"{path.name}: not valid TOML ({exc})") from None
+        data = read_toml_file(path, "system file", error=FMUInputError, label=path.name)
     except (OSError, UnicodeDecodeError) as exc:
         raise FMUInputError(f"{path}: cannot read the system file ({exc})") from None
     name, base = path.name, path.resolve().parent

@@ -53,7 +53,7 @@ from .files import (
     write_all,
 )
 from .folders import OUTPUT_MARKER, atomic_directory, check_output_directory, output_directory
-from .inputs import loads_json, read_bytes_file, read_json_file, read_text_file
+from .inputs import loads_json, read_bytes_file, read_json_file, read_text_file, read_toml_file
 from .jsonio import JSON_SCHEMA, dumps_json, to_jsonable, versions
 from .temporaries import FMU_TEMP_PREFIX, clean_stale_fmu_folders, clean_stale_temporaries, fmu_temp_prefix
 
@@ -61,6 +61,7 @@ __all__ = [
     "read_bytes_file",
     "read_text_file",
     "read_json_file",
+    "read_toml_file",
     "loads_json",
     "atomic_write_text",
     "atomic_write_bytes",

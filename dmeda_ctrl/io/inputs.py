@@ -10,12 +10,18 @@ from __future__ import annotations
 import json
 import os
 import stat
+import sys
 from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
 
 from ..errors import ConfigError
 from ..limits import LIMITS, limit_value
 
-__all__ = ["read_bytes_file", "read_text_file", "loads_json", "read_json_file"]
+__all__ = ["read_bytes_file", "read_text_file", "loads_json", "read_json_file", "read_toml_file"]
 
 _PathLike = str | os.PathLike[str]
 
@@ -156,3 +162,35 @@ def read_json_file(
     """
     text = read_text_file(path, what, error, limit)
     return loads_json(text, f"{what} {os.fspath(path)!r}", error)
+
+
+def read_toml_file(
+    path: _PathLike, what: str = "TOML file", error: type[Exception] = ConfigError, label: str | None = None
+) -> dict[str, Any]:
+    """Read and parse a TOML input file (read as :func:`read_text_file` reads it).
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    what : str
+        What the file is, for messages.
+    error : type of Exception
+        Raised on failure.
+    label : str, optional
+        The file as messages name it (default: *path*).
+
+    Returns
+    -------
+    dict
+        The parsed tables; invalid TOML, or TOML nested deeper than the parser goes, raises
+        *error* (``"<label>: invalid TOML: ..."``).
+    """
+    text = read_text_file(path, what, error)
+    label = os.fspath(path) if label is None else label
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{label}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise error(f"{label}: invalid TOML: nested too deeply") from None
