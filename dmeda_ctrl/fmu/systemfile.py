@@ -150,10 +150,7 @@ def read_system_file(path: str | os.PathLike[str]) -> SystemSpec:
     path = Path(path)
     if path.suffix.lower() in (".ssd", ".ssp"):
         return read_ssp(path)
-    try:
-        data = read_toml_file(path, "system file", error=FMUInputError, label=path.name)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FMUInputError(f"{path}: cannot read the system file ({exc})") from None
+    data = read_toml_file(path, "system file", error=FMUInputError, label=path.name)
     name, base = path.name, path.resolve().parent
     try:
         check_unknown(data, _TOP, name)
