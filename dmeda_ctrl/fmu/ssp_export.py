@@ -22,8 +22,8 @@ out.ssp``) writes ``SystemStructure.ssd`` and the FMUs under ``resources/``:
   in an annotation of type ``dmeda-ctrl.master``, which :mod:`.ssp` reads back (other tools
   ignore annotations they do not know).
 
-The prefixes are the standard's (``ssd``, ``ssc``, ``ssv``): libcosim matches them
-literally. The archive is written to a temporary file beside the target and renamed
+The elements are written by :mod:`.ssp_xml`, with the prefixes of the standard (``ssd``,
+``ssc``, ``ssv``): libcosim matches them literally. The archive is written to a temporary file beside the target and renamed
 (:func:`dmeda_ctrl.io.atomic_path`); the target is checked first (:func:`check_ssp_name`:
 it ends in ``.ssp``; :func:`dmeda_ctrl.io.check_output_file`: not a folder, not one of the
 FMUs).
@@ -41,18 +41,12 @@ re-import would not choose (SSP does not name it).
 
 from __future__ import annotations
 
-import math
-import numbers
 import os
-import re
 import zipfile
-from collections.abc import Collection, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
-from xml.sax.saxutils import quoteattr
-
-import numpy as np
 
 from dmeda_ctrl.errors import FMUInputError
 from dmeda_ctrl.io import atomic_path, check_output_file
@@ -60,9 +54,19 @@ from dmeda_ctrl.io import atomic_path, check_output_file
 from .block_base import Block
 from .blocks import FMUBlock
 from .reader import _select_interface
-from .ssp_nested import SspConnector, SspSystem, check_structure, connector_values, covered, extra_connectors
+from .ssp_nested import SspSystem, check_structure, connector_values, covered, extra_connectors
 from .ssp_values import NAMESPACES
-from .units import parse_unit
+from .ssp_xml import (
+    connection_element,
+    connector_elements,
+    connector_names,
+    connector_unit,
+    linear_transformation,
+    parameter_bindings,
+    system_connector,
+    units_element,
+    xml_attributes,
+)
 
 __all__ = [
     "write_ssp",
@@ -79,8 +83,6 @@ OSP_NAMESPACE = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 #: Namespace and annotation type of the master options of dmeda_ctrl.
 DMEDA_NAMESPACE = "urn:dmeda-ctrl:ssp:1"
 MASTER_ANNOTATION = "dmeda-ctrl.master"
-
-_SSC_TYPES = {"Float64": "Real", "Float32": "Real", "Boolean": "Boolean", "String": "String"}
 
 
 @dataclass
@@ -101,8 +103,8 @@ class _Parts:
         used = {
             u
             for b in self.blocks.values()
-            for n, k in _connector_names(b, self.extra.get(b.name, ())).items()
-            if k == "Real" and (u := _unit(b, n, self.declared))
+            for n, k in connector_names(b, self.extra.get(b.name, ())).items()
+            if k == "Real" and (u := connector_unit(b, n, self.declared))
         }
 
         def visit(node: SspSystem) -> None:
@@ -114,149 +116,6 @@ class _Parts:
         if structure is not None:
             visit(structure)
         return used
-
-
-#: A character XML 1.0 cannot hold, escaped or not (the control characters but tab, LF, CR).
-_NOT_XML = re.compile("[^\t\n\r\x20-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
-
-
-def _xml_text(text: str, what: str) -> str:
-    """*text*, refused when it holds a character XML 1.0 cannot hold (the SSD would not parse)."""
-    bad = _NOT_XML.search(text)
-    if bad is not None:
-        raise FMUInputError(
-            f"SSP export: {what} {text!r} holds the character {bad.group()!r}, which XML 1.0 cannot hold"
-        )
-    return text
-
-
-def _attrs(**kw: Any) -> str:
-    return "".join(f" {k}={quoteattr(_xml_text(str(v), k))}" for k, v in kw.items() if v is not None)
-
-
-#: The values of an ``ssv:Integer`` (``xs:int``).
-_INT_RANGE = (-(2**31), 2**31 - 1)
-
-
-def _typed(value: Any, what: str) -> str:
-    """An ``ssv:`` typed value element."""
-    if isinstance(value, (bool, np.bool_)):
-        return f'<ssv:Boolean value="{str(bool(value)).lower()}"/>'
-    if isinstance(value, numbers.Integral):
-        if not _INT_RANGE[0] <= int(value) <= _INT_RANGE[1]:
-            raise FMUInputError(
-                f"SSP export: {what}: the integer {int(value)} is outside the range of SSP 1.0's "
-                f"ssv:Integer (32 bits, {_INT_RANGE[0]} to {_INT_RANGE[1]})"
-            )
-        return f'<ssv:Integer value="{int(value)}"/>'
-    if isinstance(value, numbers.Real):
-        if not math.isfinite(value):
-            raise FMUInputError(f"SSP export: {what}: the value {value!r} is not finite")
-        return f'<ssv:Real value="{float(value)!r}"/>'
-    if isinstance(value, str):
-        return f"<ssv:String value={quoteattr(_xml_text(value, f'{what}: the string'))}/>"
-    raise FMUInputError(f"SSP export: {what}: {value!r} has no SSP 1.0 form (scalars only, no arrays)")
-
-
-#: Connector kinds of SSP 1.0 a variable's causality gives.
-_KINDS = ("input", "output", "parameter", "calculatedParameter")
-
-
-def _connector_names(block: FMUBlock, extra: Collection[str] = ()) -> dict[str, str]:
-    """Input/output name (and the *extra* variables connections name) -> its ``ssc:`` type,
-    for the scalars SSP 1.0 can type."""
-    out = {}
-    for name, port in block.variables.items():
-        wanted = port.causality in ("input", "output") or (name in extra and port.causality in _KINDS)
-        if not wanted or port.shape:
-            continue
-        kind = _SSC_TYPES.get(port.type, "Integer" if port.type.startswith(("Int", "UInt")) else None)
-        if kind is not None:
-            out[name] = kind
-    return out
-
-
-def _unit(block: FMUBlock, name: str, declared: Mapping[str, str] | None = None) -> str | None:
-    """The FMU's unit of *name*, else the one the SSD it came from gave the connector."""
-    v = block.handle.variables[name]
-    own = v.unit or getattr(v.declaredType, "unit", None)
-    return own or (declared or {}).get(f"{block.name}.{name}") or None
-
-
-def _connectors(block: FMUBlock, declared: Mapping[str, str], extra: Collection[str] = ()) -> list[str]:
-    names = _connector_names(block, extra)
-    missing = sorted(set(extra) - set(names))
-    if missing:
-        raise FMUInputError(
-            f"SSP export: {block.name}.{missing[0]} is connected but has no SSP 1.0 connector "
-            "(arrays, Binary and Clock variables, locals have none)"
-        )
-    out = []
-    for name, kind in names.items():
-        port = block.variables[name]
-        unit = _unit(block, name, declared) if kind == "Real" else None
-        out.append(
-            f"<ssd:Connector{_attrs(name=name, kind=port.causality)}><ssc:{kind}{_attrs(unit=unit)}/></ssd:Connector>"
-        )
-    return out
-
-
-_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-
-
-def _units(blocks: Mapping[str, FMUBlock], used: Collection[str], ssd: Mapping[str, Any]) -> list[str]:
-    """``ssd:Units``: the connectors' units with their SI base units, from the definitions of the
-    SSD the system came from (*ssd*), the FMUs' (else the toolbox's notation,
-    :func:`~dmeda_ctrl.fmu.units.parse_unit`)."""
-    lines = []
-    for name in sorted(used):
-        if name in ssd:
-            exps, factor, offset = list(ssd[name][0]), ssd[name][1], ssd[name][2]
-            lines.append(_unit_xml(name, exps, factor, offset))
-            continue
-        base = next(
-            (
-                u.baseUnit
-                for b in blocks.values()
-                for u in b.handle.model_description.unitDefinitions or []
-                if u.name == name and u.baseUnit is not None
-            ),
-            None,
-        )
-        if base is not None:
-            exps = [int(getattr(base, k, 0) or 0) for k in _BASE]
-            factor, offset = float(base.factor or 1.0), float(base.offset or 0.0)
-        else:
-            try:
-                parsed = parse_unit(name)
-            except FMUInputError:
-                continue  # defined nowhere: the name alone, as the FMU has it
-            exps, factor, offset = list(parsed.exponents), parsed.factor, 0.0
-        lines.append(_unit_xml(name, exps, factor, offset))
-    return ["<ssd:Units>", *lines, "</ssd:Units>"] if lines else []
-
-
-def _unit_xml(name: str, exps: list[int], factor: float, offset: float) -> str:
-    attrs: dict[str, Any] = {k: e for k, e in zip(_BASE, exps) if e}
-    attrs.update({"factor": repr(factor)} if factor != 1.0 else {})
-    attrs.update({"offset": repr(offset)} if offset != 0.0 else {})
-    return f"<ssc:Unit{_attrs(name=name)}><ssc:BaseUnit{_attrs(**attrs)}/></ssc:Unit>"
-
-
-def _bindings(label: str, values: Mapping[str, Any], name: str | None = None) -> list[str]:
-    """Inline ``ssd:ParameterBindings`` of *values* (*label*: the element, for messages)."""
-    if not values:
-        return []
-    items = [
-        f"<ssv:Parameter{_attrs(name=k)}>{_typed(v, f'{label}.{k}')}</ssv:Parameter>"
-        for k, v in values.items()
-    ]
-    return [
-        "<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>",
-        f'<ssv:ParameterSet version="1.0"{_attrs(name=f"{name or label}_values")}><ssv:Parameters>',
-        *items,
-        "</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>",
-    ]
 
 
 def _master_options(options: Any) -> dict[str, str]:
@@ -279,7 +138,7 @@ def _master_options(options: Any) -> dict[str, str]:
 def _experiment(start_time: float, duration: float | None, step: float | None, options: Any) -> list[str]:
     stop = start_time + duration if duration is not None else None
     lines = [
-        f"<ssd:DefaultExperiment{_attrs(startTime=repr(float(start_time)), stopTime=None if stop is None else repr(stop))}>"
+        f"<ssd:DefaultExperiment{xml_attributes(startTime=repr(float(start_time)), stopTime=None if stop is None else repr(stop))}>"
     ]
     lines.append("<ssd:Annotations>")
     if step is not None:
@@ -290,7 +149,7 @@ def _experiment(start_time: float, duration: float | None, step: float | None, o
     master = _master_options(options)
     if master:
         lines.append(
-            f'<ssc:Annotation type="{MASTER_ANNOTATION}"><dmeda:Master{_attrs(**master)}/></ssc:Annotation>'
+            f'<ssc:Annotation type="{MASTER_ANNOTATION}"><dmeda:Master{xml_attributes(**master)}/></ssc:Annotation>'
         )
     lines.append("</ssd:Annotations></ssd:DefaultExperiment>")
     return lines if len(lines) > 3 else [lines[0][:-1] + "/>"]
@@ -351,42 +210,26 @@ def _connections(system: Any) -> list[_Plain]:
     return out
 
 
-def _linear_xml(linear: tuple[float, float] | None) -> str:
-    if linear is None:
-        return ""
-    return f'<ssc:LinearTransformation factor="{float(linear[0])!r}" offset="{float(linear[1])!r}"/>'
-
-
-def _connection_xml(a: str | None, ca: str, b: str | None, cb: str, linear: str) -> str:
-    attrs = _attrs(startElement=a or None, startConnector=ca, endElement=b or None, endConnector=cb)
-    return f"<ssd:Connection{attrs}>{linear}</ssd:Connection>" if linear else f"<ssd:Connection{attrs}/>"
-
-
 def _component(
     name: str, block: FMUBlock, source: str, values: Mapping[str, Any], parts: _Parts
 ) -> list[str]:
     """An ``ssd:Component`` *name*: its connectors (SSP 1.0 typed, with units) and values."""
-    head = f'<ssd:Component{_attrs(name=name)} type="application/x-fmu-sharedlibrary"{_attrs(source=source)}>'
-    connectors = _connectors(block, parts.declared, parts.extra.get(block.name, ()))
-    bindings = _bindings(block.name, values, name)
+    head = f'<ssd:Component{xml_attributes(name=name)} type="application/x-fmu-sharedlibrary"{xml_attributes(source=source)}>'
+    connectors = connector_elements(block, parts.declared, parts.extra.get(block.name, ()))
+    bindings = parameter_bindings(block.name, values, name)
     if connectors:  # the schema wants an ssd:Connectors to hold one at least
         connectors = ["<ssd:Connectors>", *connectors, "</ssd:Connectors>"]
     return [head, *connectors, *bindings, "</ssd:Component>"]
-
-
-def _system_connector(c: SspConnector) -> str:
-    typed = f"<ssc:{c.type}{_attrs(**c.attributes)}/>" if c.type else ""
-    return f"<ssd:Connector{_attrs(name=c.name, kind=c.kind)}>{typed}</ssd:Connector>"
 
 
 def _nested_system(node: SspSystem, path: tuple[str, ...], parts: _Parts) -> list[str]:
     """The ``ssd:System`` *node* as it was read: its connectors, the values bound to them, its
     components and systems, its connections (with their linear transformations)."""
     label = ".".join(path) or node.name
-    lines = [f"<ssd:System{_attrs(name=node.name)}>"]
+    lines = [f"<ssd:System{xml_attributes(name=node.name)}>"]
     if node.connectors:
-        lines += ["<ssd:Connectors>", *(_system_connector(c) for c in node.connectors), "</ssd:Connectors>"]
-    lines += _bindings(label, parts.bound.get(path, {}), node.name)
+        lines += ["<ssd:Connectors>", *(system_connector(c) for c in node.connectors), "</ssd:Connectors>"]
+    lines += parameter_bindings(label, parts.bound.get(path, {}), node.name)
     lines.append("<ssd:Elements>")
     for name, el in node.elements:
         if isinstance(el, SspSystem):
@@ -396,7 +239,9 @@ def _nested_system(node: SspSystem, path: tuple[str, ...], parts: _Parts) -> lis
     lines.append("</ssd:Elements>")
     if node.connections:
         lines.append("<ssd:Connections>")
-        lines += [_connection_xml(a, ca, b, cb, _linear_xml(t)) for a, ca, b, cb, t in node.connections]
+        lines += [
+            connection_element(a, ca, b, cb, linear_transformation(t)) for a, ca, b, cb, t in node.connections
+        ]
         lines.append("</ssd:Connections>")
     lines.append("</ssd:System>")
     return lines
@@ -427,16 +272,16 @@ def _check_structure(system: Any, spec: Any, blocks: Mapping[str, FMUBlock]) -> 
 def _flat_system(system: Any, name: str, parts: _Parts) -> list[str]:
     """One ``ssd:System`` of every FMU block, the connections between component connectors."""
     blocks = parts.blocks
-    lines = [f"<ssd:System{_attrs(name=name)}><ssd:Elements>"]
+    lines = [f"<ssd:System{xml_attributes(name=name)}><ssd:Elements>"]
     for inst, b in blocks.items():
         lines += _component(inst, b, parts.resources[inst], parts.values[inst], parts)
     lines.append("</ssd:Elements>")
     conns: list[str] = []
-    kinds = {f"{inst}.{n}": k for inst, b in blocks.items() for n, k in _connector_names(b).items()}
+    kinds = {f"{inst}.{n}": k for inst, b in blocks.items() for n, k in connector_names(b).items()}
     united = {
         e
         for e, k in kinds.items()
-        if k == "Real" and _unit(blocks[e.partition(".")[0]], e.partition(".")[2], parts.declared)
+        if k == "Real" and connector_unit(blocks[e.partition(".")[0]], e.partition(".")[2], parts.declared)
     }
     for source, target, linear, kind in _connections(system):
         for end in (source, target):
@@ -448,7 +293,7 @@ def _flat_system(system: Any, name: str, parts: _Parts) -> list[str]:
         if kind == "unit" and {source, target} <= united:
             linear = None  # the units written give the conversion again
         (si, _, sv), (ti, _, tv) = source.partition("."), target.partition(".")
-        conns.append(_connection_xml(si, sv, ti, tv, _linear_xml(linear)))
+        conns.append(connection_element(si, sv, ti, tv, linear_transformation(linear)))
     if conns:  # the schema wants an ssd:Connections to hold one at least
         lines += ["<ssd:Connections>", *conns, "</ssd:Connections>"]
     lines.append("</ssd:System>")
@@ -507,12 +352,12 @@ def ssd_text(
     ns += f' xmlns:osp="{OSP_NAMESPACE}" xmlns:dmeda="{DMEDA_NAMESPACE}"'
     lines = ['<?xml version="1.0" encoding="UTF-8"?>']
     lines.append(
-        f'<ssd:SystemStructureDescription{ns}{_attrs(version="1.0", name=name)} generationTool="dmeda_ctrl">'
+        f'<ssd:SystemStructureDescription{ns}{xml_attributes(version="1.0", name=name)} generationTool="dmeda_ctrl">'
     )
     lines += (
         _nested_system(structure, (), parts) if structure is not None else _flat_system(system, name, parts)
     )
-    lines += _units(blocks, parts.used_units(structure), getattr(spec, "unit_definitions", None) or {})
+    lines += units_element(blocks, parts.used_units(structure), getattr(spec, "unit_definitions", None) or {})
     lines += _experiment(start_time, duration, step, system.options)
     lines.append("</ssd:SystemStructureDescription>")
     return "\n".join(lines) + "\n"
