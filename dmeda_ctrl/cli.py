@@ -138,12 +138,43 @@ class ArgumentParser(argparse.ArgumentParser):
         """
         parsed, extras = self.parse_known_args(args, namespace)
         if extras:
-            chosen = self._chosen(parsed)
-            known = [o for a in chosen._actions for o in a.option_strings if o.startswith("--")]
-            first = next((e.split("=", 1)[0] for e in extras if e.startswith("--")), None)
-            hint = suggest(first, known) if first else ""
-            chosen.error(f"unrecognized arguments: {' '.join(extras)}{hint}")
+            _refuse(self._chosen(parsed), extras)
         return parsed
+
+    def parse_known_args(self, args: Sequence[str] | None = None, namespace: Any = None) -> Any:  # type: ignore[override]
+        """As :meth:`argparse.ArgumentParser.parse_known_args`, remembering the arguments: an
+        unknown option is then named before a missing command or argument (``dmeda --vers``).
+
+        Parameters
+        ----------
+        args : sequence of str, optional
+            The arguments (default ``sys.argv[1:]``).
+        namespace : argparse.Namespace, optional
+            Where to store them.
+
+        Returns
+        -------
+        tuple
+            The namespace and the arguments left over.
+        """
+        self._given = list(sys.argv[1:] if args is None else args)
+        return super().parse_known_args(args, namespace)
+
+    def _unknown_options(self) -> list[str]:
+        """The arguments given to this parser that look like options it does not have (up to
+        ``--``; values that are negative numbers are not options)."""
+        given = getattr(self, "_given", [])
+        given = given[: given.index("--")] if "--" in given else given
+        known = set(self._option_string_actions)
+        return [
+            g
+            for g in given
+            if g.startswith("-")
+            and len(g) > 1
+            and g.split("=", 1)[0] not in known
+            and not self._negative_number_matcher.match(g)
+            and (g.startswith("--") or len(g) == 2)
+        ]
 
     def _chosen(self, parsed: argparse.Namespace) -> argparse.ArgumentParser:
         """The innermost parser of the subcommands named in *parsed* (this one without any)."""
@@ -168,7 +199,21 @@ class ArgumentParser(argparse.ArgumentParser):
         NoReturn
             Never returns: raises :class:`SystemExit` with status 2.
         """
+        unknown = (
+            self._unknown_options() if message.startswith("the following arguments are required") else []
+        )
+        if unknown:  # argparse checks what is required first; what the user mistyped says more
+            self._given = []
+            _refuse(self, unknown)
         self.exit(EXIT_USAGE, f"{self.prog}: error: {' '.join(message.split())}\n")
+
+
+def _refuse(parser: argparse.ArgumentParser, extras: Sequence[str]) -> NoReturn:
+    """Refuse arguments *parser* does not know, with the closest of its options."""
+    known = [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
+    first = next((e.split("=", 1)[0] for e in extras if e.startswith("--")), None)
+    hint = suggest(first, known) if first else ""
+    parser.error(f"unrecognized arguments: {' '.join(extras)}{hint}")
 
 
 class Terminated(KeyboardInterrupt):

@@ -230,6 +230,12 @@ def test_a_compiler_that_fails_silently_is_named_not_a_question_mark(tmp_path, m
             "dmeda track: error: unrecognized arguments: --durat=1; did you mean '--duration'?",
         ),
         (["track", "--frobnicate"], "dmeda track: error: unrecognized arguments: --frobnicate"),
+        # an unknown option is named before a missing command (argparse checks that first)
+        (["--vers"], "dmeda: error: unrecognized arguments: --vers; did you mean '--version'?"),
+        (["fmu", "--frob=1"], "dmeda fmu: error: unrecognized arguments: --frob=1"),
+        # nothing mistyped: the missing command is the problem
+        ([], "dmeda: error: the following arguments are required: COMMAND"),
+        (["-v"], "dmeda: error: the following arguments are required: COMMAND"),
     ],
 )
 def test_an_option_is_its_whole_name_and_an_unknown_one_gets_the_closest(argv, said, capsys):
