@@ -147,10 +147,8 @@ class ArgumentParser(argparse.ArgumentParser):
 
         Parameters
         ----------
-        args : sequence of str, optional
-            The arguments (default ``sys.argv[1:]``).
-        namespace : argparse.Namespace, optional
-            Where to store them.
+        args, namespace
+            As for :meth:`parse_args`.
 
         Returns
         -------
