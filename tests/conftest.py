@@ -58,6 +58,23 @@ def _register_fixture_module(name: str, path: Path) -> None:
 
 #: FMUs built once per test process, shared by tests/test_fmu_*.py (``import dmeda_fmu_test_cache``).
 _register_fixture_module("dmeda_fmu_test_cache", FIXTURES / "fmu" / "fmu_cache.py")
+#: Tables and helpers of the streamed-CSV tests (``import dmeda_csv_test_tables``).
+_register_fixture_module("dmeda_csv_test_tables", FIXTURES / "fmu" / "csv_tables.py")
+
+
+@pytest.fixture(params=["compiled", "python", "fallback"])
+def writer(request, monkeypatch):
+    """The writer of a streamed CSV (tests/test_fmu_csvstream.py, test_fmu_csvthreads.py): the
+    compiled writer thread, a Python writer around the compiled formatter, and the fallback."""
+    from dmeda_ctrl.fmu import csvstream, csvwrite
+
+    if request.param == "fallback":
+        monkeypatch.setattr(csvwrite, "_library", lambda: "switched off in the test")
+    elif csvwrite.formatter_status() != "compiled":
+        pytest.fail(f"the compiled CSV formatter is unavailable: {csvwrite.formatter_status()}")
+    if request.param == "python":
+        monkeypatch.setattr(csvstream, "_C_WRITER", False)
+    return request.param
 
 
 @pytest.fixture(scope="session", autouse=True)

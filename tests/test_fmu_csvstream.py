@@ -5,80 +5,20 @@ from __future__ import annotations
 import os
 import time
 
+import dmeda_csv_test_tables as tables  # registered by tests/conftest.py
 import numpy as np
 import pytest
 
 from dmeda_ctrl.errors import DivergenceError
-from dmeda_ctrl.fmu import csvstream, csvthreads, csvwrite
-
-
-@pytest.fixture(params=["compiled", "python", "fallback"])
-def writer(request, monkeypatch):
-    """The compiled writer thread, a Python writer around the compiled formatter, and the fallback."""
-    if request.param == "fallback":
-        monkeypatch.setattr(csvwrite, "_library", lambda: "switched off in the test")
-    elif csvwrite.formatter_status() != "compiled":
-        pytest.fail(f"the compiled CSV formatter is unavailable: {csvwrite.formatter_status()}")
-    if request.param == "python":
-        monkeypatch.setattr(csvstream, "_C_WRITER", False)
-    return request.param
-
-
-def _table(n: int, seed: int) -> dict[str, np.ndarray]:
-    """Values with hard digits (random bit patterns), -0.0, a strided view and an int32 column."""
-    rng = np.random.default_rng(seed)
-    bits = rng.integers(0, 2**64, size=3 * n, dtype=np.uint64).view(np.float64)
-    v = bits[np.isfinite(bits)][:n]
-    v[::7] = -0.0
-    pair = np.c_[v, -v]
-    return {
-        "time": np.arange(n) * 1e-3,
-        "x": v,
-        "neg": pair[:, 1],  # strided, as a record array's column is
-        "count": np.arange(n, dtype=np.int32) - 5,
-        "y[1]": rng.standard_normal(n),
-    }
-
-
-def _numeric(n: int, seed: int) -> dict[str, np.ndarray]:
-    """float64 and int64 columns only: the compiled writer's table."""
-    return {k: (v.astype(np.int64) if v.dtype.kind == "i" else v) for k, v in _table(n, seed).items()}
-
-
-def _within(seconds: float, done) -> bool:
-    """Poll *done* every millisecond for up to *seconds*: whether it came true (its last answer)."""
-    deadline = time.monotonic() + seconds
-    while not done() and time.monotonic() < deadline:
-        time.sleep(1e-3)
-    return bool(done())
-
-
-def _size(path) -> int:
-    """The file's size (0 before it exists: the compiled writer creates it on its thread)."""
-    return os.path.getsize(path) if os.path.exists(path) else 0
-
-
-def _filled_in_chunks(path, full, chunk, rows, chunk_bytes=None):
-    """Fill empty columns row block by row block, saying each block ready; end after *rows*."""
-    live = {k: np.zeros_like(v) for k, v in full.items()}
-    live["neg"] = np.zeros((len(full["neg"]), 2))[:, 1]  # keep the strided layout
-    stream = csvstream.CSVStream(path, live, chunk_bytes=chunk_bytes)
-    for r0 in range(0, rows, chunk):
-        r1 = min(rows, r0 + chunk)
-        for k, v in full.items():
-            live[k][r0:r1] = v[r0:r1]
-        if r1 < rows:
-            stream.rows_ready(r1)
-    stream.close(rows)
-    return stream
+from dmeda_ctrl.fmu import csvstream, csvwrite
 
 
 @pytest.mark.parametrize(("rows", "chunk"), [(700, 256), (700, 7), (1, 256), (300, 300)])
 def test_the_streamed_file_is_csv_bytes_of_the_rows_written(tmp_path, writer, rows, chunk):
     """Several chunks, small blocks, a one-row table, a table shorter than its columns: same bytes."""
-    full = _table(800, seed=rows + chunk)
+    full = tables.table(800, seed=rows + chunk)
     path = tmp_path / "r.csv"
-    stream = _filled_in_chunks(path, full, chunk, rows, chunk_bytes=2000)  # blocks of 12 rows
+    stream = tables.filled_in_chunks(path, full, chunk, rows, chunk_bytes=2000)  # blocks of 12 rows
     expected = csvwrite.csv_bytes({k: v[:rows] for k, v in full.items()})
     assert path.read_bytes() == expected and list(tmp_path.iterdir()) == [path]
     assert stream.stats["rows"] == rows and stream.stats["bytes"] == len(expected)
@@ -88,7 +28,7 @@ def test_the_streamed_file_is_csv_bytes_of_the_rows_written(tmp_path, writer, ro
 
 
 def test_aborted_streams_leave_nothing(tmp_path, writer):
-    full = _table(600, seed=3)
+    full = tables.table(600, seed=3)
     stream = csvstream.CSVStream(tmp_path / "r.csv", full, chunk_bytes=2000)
     stream.rows_ready(500)
     stream.abort()
@@ -101,7 +41,7 @@ def test_aborted_streams_leave_nothing(tmp_path, writer):
 
 def test_a_non_finite_value_stops_the_stream_and_removes_the_file(tmp_path, writer):
     """Refused when its block is formatted: the error names the value, column, time and row."""
-    full = _table(600, seed=4)
+    full = tables.table(600, seed=4)
     full["y[1]"][420] = np.nan
     stream = csvstream.CSVStream(tmp_path / "r.csv", full, chunk_bytes=2000)
     stream.rows_ready(600)
@@ -113,7 +53,7 @@ def test_a_non_finite_value_stops_the_stream_and_removes_the_file(tmp_path, writ
 
 
 def test_a_writer_error_reaches_the_producer_at_its_next_call(tmp_path, writer):
-    full = _table(100, seed=5)
+    full = tables.table(100, seed=5)
     full["x"][50] = np.inf
     stream = csvstream.CSVStream(tmp_path / "r.csv", full)
     stream.rows_ready(100)
@@ -127,7 +67,7 @@ def test_a_writer_error_reaches_the_producer_at_its_next_call(tmp_path, writer):
 
 
 def test_a_table_longer_than_the_columns_or_shorter_than_said_ready_is_refused(tmp_path):
-    full = _table(50, seed=6)
+    full = tables.table(50, seed=6)
     stream = csvstream.CSVStream(tmp_path / "r.csv", full)
     stream.rows_ready(40)
     with pytest.raises(ValueError, match="a table of 30 rows: 40 are written, 50 at most"):
@@ -142,14 +82,14 @@ def test_a_table_longer_than_the_columns_or_shorter_than_said_ready_is_refused(t
 
 def test_float64_and_int64_columns_are_formatted_in_place_others_block_by_block(tmp_path, writer):
     """In place (the stream reads the live arrays) and converted per block: the same bytes."""
-    full = _table(700, seed=7)
+    full = tables.table(700, seed=7)
     full["count"] = full["count"].astype(np.int64)
-    stream = _filled_in_chunks(tmp_path / "a.csv", full, 256, 700, chunk_bytes=5000)
+    stream = tables.filled_in_chunks(tmp_path / "a.csv", full, 256, 700, chunk_bytes=5000)
     assert stream._direct
     expected = csvwrite.csv_bytes(full)
     full["count"] = full["count"].astype(np.int16)
     full["flag"] = full["count"] % 2 == 0
-    converted = _filled_in_chunks(tmp_path / "b.csv", full, 256, 700, chunk_bytes=5000)
+    converted = tables.filled_in_chunks(tmp_path / "b.csv", full, 256, 700, chunk_bytes=5000)
     assert not converted._direct
     assert (tmp_path / "a.csv").read_bytes() == expected
     assert (tmp_path / "b.csv").read_bytes() == csvwrite.csv_bytes(full)
@@ -158,7 +98,7 @@ def test_float64_and_int64_columns_are_formatted_in_place_others_block_by_block(
 def test_close_formats_what_a_slow_writer_has_not_begun(tmp_path, monkeypatch):
     """A Python writer stuck in its block (no free core): close takes the rest, the same bytes."""
     monkeypatch.setattr(csvstream, "_C_WRITER", False)
-    full = _table(2000, seed=8)
+    full = tables.table(2000, seed=8)
     stream = csvstream.CSVStream(tmp_path / "r.csv", full)
     blocks = stream._writer._blocks
     rows, started = blocks.rows, []
@@ -176,51 +116,6 @@ def test_close_formats_what_a_slow_writer_has_not_begun(tmp_path, monkeypatch):
     stream.close(2000)
     assert started == [0] and stream.stats["batches"] == 1 and stream.stats["tail_rows"] == 1900
     assert (tmp_path / "r.csv").read_bytes() == csvwrite.csv_bytes(full)
-
-
-def test_a_stream_that_cannot_start_its_python_writer_closes_its_file_and_leaves_nothing(
-    tmp_path, monkeypatch
-):
-    import gc
-    import warnings
-
-    def refuse(*args):
-        raise RuntimeError("can't start new thread")
-
-    monkeypatch.setattr(csvstream, "_C_WRITER", False)
-    monkeypatch.setattr(csvthreads._thread, "start_new_thread", refuse)
-    with warnings.catch_warnings(record=True) as seen:
-        warnings.simplefilter("always", ResourceWarning)
-        with pytest.raises(RuntimeError, match="can't start new thread"):
-            csvstream.CSVStream(tmp_path / "run.csv", {"time": np.zeros(3)})
-        gc.collect()
-    assert list(tmp_path.iterdir()) == []
-    assert not [w for w in seen if issubclass(w.category, ResourceWarning)]
-
-
-def test_a_stream_whose_compiled_writer_cannot_start_closes_its_file_and_leaves_nothing(
-    tmp_path, monkeypatch
-):
-    lib = csvwrite._library()
-    if isinstance(lib, str):
-        pytest.fail(f"the compiled CSV formatter is unavailable: {lib}")
-    monkeypatch.setattr(lib, "dmeda_csv_stream_open", lambda *args: None)
-    with pytest.raises(MemoryError, match="the CSV writer thread could not be started"):
-        csvstream.CSVStream(tmp_path / "run.csv", {"time": np.zeros(3)})
-    assert list(tmp_path.iterdir()) == []
-
-
-def test_numeric_columns_take_the_compiled_writer_others_the_python_one(tmp_path, writer):
-    full = _table(300, seed=9)
-    direct = _filled_in_chunks(
-        tmp_path / "a.csv", {k: v.astype(np.float64) for k, v in full.items()}, 100, 300
-    )
-    converted = _filled_in_chunks(tmp_path / "b.csv", full, 100, 300)  # an int32 column: converted
-    assert direct.stats["writer"] == ("compiled" if writer == "compiled" else "python")
-    assert converted.stats["writer"] == "python"
-    assert (tmp_path / "a.csv").read_bytes() == csvwrite.csv_bytes(
-        {k: v.astype(np.float64) for k, v in full.items()}
-    )
 
 
 def test_a_failed_write_of_the_writer_reaches_the_producer_and_leaves_nothing(tmp_path, monkeypatch, writer):
@@ -241,7 +136,7 @@ def test_a_failed_write_of_the_writer_reaches_the_producer_and_leaves_nothing(tm
     real_write_all = csvstream._write_all
     monkeypatch.setattr(csvstream.os, "open", full_disk)
     monkeypatch.setattr(csvstream, "_write_all", header_only_once)
-    stream = csvstream.CSVStream(tmp_path / "r.csv", _table(200, seed=10))
+    stream = csvstream.CSVStream(tmp_path / "r.csv", tables.table(200, seed=10))
     stream.rows_ready(200)
     with pytest.raises(OSError, match=r"cannot write .*r\.csv.: No space left on device"):
         deadline = time.monotonic() + 30
@@ -254,7 +149,7 @@ def test_a_failed_write_of_the_writer_reaches_the_producer_and_leaves_nothing(tm
 
 def test_rows_said_ready_after_close_or_abort_are_refused(tmp_path, writer):
     """The writer is gone (the compiled one's handle freed): a ValueError, not a crash."""
-    full = {k: v.astype(np.float64) for k, v in _table(50, seed=11).items()}  # direct: the C writer
+    full = {k: v.astype(np.float64) for k, v in tables.table(50, seed=11).items()}  # direct: the C writer
     stream = csvstream.CSVStream(tmp_path / "r.csv", full)
     assert stream._direct
     stream.rows_ready(10)
@@ -269,25 +164,10 @@ def test_rows_said_ready_after_close_or_abort_are_refused(tmp_path, writer):
     assert (tmp_path / "r.csv").read_bytes() == csvwrite.csv_bytes({k: v[:20] for k, v in full.items()})
 
 
-def _count_frees(monkeypatch) -> list[int]:
-    """The handles the compiled writer's free is called with, from now on (the library required)."""
-    lib = csvwrite._library()
-    if isinstance(lib, str):
-        pytest.fail(f"the compiled CSV formatter is unavailable: {lib}")
-    real_free, freed = lib.dmeda_csv_stream_free, []
-
-    def counted_free(handle):
-        freed.append(handle)
-        real_free(handle)
-
-    monkeypatch.setattr(lib, "dmeda_csv_stream_free", counted_free)
-    return freed
-
-
 def test_a_failed_write_at_close_removes_the_file_and_frees_the_writer_once(tmp_path, monkeypatch):
     """The closing thread's own write fails (after the writer's): an OSError, no file, and the
     compiled writer's handle freed once although the stream counts as closed (no abort follows)."""
-    freed = _count_frees(monkeypatch)
+    freed = tables.count_frees(monkeypatch)
 
     def failing_write_all(fd, data):  # the header (the constructor's) goes through, the rest not
         if os.fstat(fd).st_size:
@@ -325,7 +205,7 @@ def test_a_stream_to_a_staged_output_written_before_holds_only_its_own_rows(tmp_
     longer one (a retried run) leaves nothing of it."""
     from dmeda_ctrl.io import OutputFiles
 
-    path, full = tmp_path / "r.csv", _table(400, seed=12)
+    path, full = tmp_path / "r.csv", tables.table(400, seed=12)
     with OutputFiles({"--csv": path}):
         first = csvstream.CSVStream(path, full)
         first.rows_ready(400)
@@ -333,7 +213,7 @@ def test_a_stream_to_a_staged_output_written_before_holds_only_its_own_rows(tmp_
         while os.fstat(first._fd).st_size < 4000 and time.monotonic() < deadline:
             time.sleep(1e-3)  # the writer has written rows into the staged temporary
         first.abort()  # a diverged first attempt
-        _filled_in_chunks(path, full, 50, 30)
+        tables.filled_in_chunks(path, full, 50, 30)
     assert path.read_bytes() == csvwrite.csv_bytes({k: v[:30] for k, v in full.items()})
     assert list(tmp_path.iterdir()) == [path]
 
@@ -344,7 +224,7 @@ def test_a_failed_rename_or_close_at_close_frees_the_writer_and_closes_the_file_
     could close another thread's file of the same number); either way no file is left."""
     import dmeda_ctrl.io.files as files
 
-    freed = _count_frees(monkeypatch)
+    freed = tables.count_frees(monkeypatch)
 
     def refused(tmp, target, chmod=True):
         raise PermissionError(13, "Permission denied")
@@ -378,7 +258,7 @@ def test_an_abort_whose_file_close_fails_still_removes_the_temporary(tmp_path, m
         real_close(fd)
         raise OSError(5, "Input/output error")
 
-    stream = csvstream.CSVStream(tmp_path / "r.csv", _table(100, seed=13))
+    stream = csvstream.CSVStream(tmp_path / "r.csv", tables.table(100, seed=13))
     stream.rows_ready(100)
     monkeypatch.setattr(csvstream.os, "close", failing_close)
     stream.abort()  # called from cleanup paths: it raises nothing of the abandoned file
@@ -406,213 +286,13 @@ def test_a_stream_dropped_unclosed_stops_its_writer_and_leaves_nothing(tmp_path,
     """No close, no abort, no with: collected, it aborts (its writer reads the columns it holds)."""
     import gc
 
-    full = _table(3000, seed=12)
+    full = tables.table(3000, seed=12)
     stream = csvstream.CSVStream(tmp_path / "r.csv", full, chunk_bytes=2000)
     stream.rows_ready(3000)
     del stream
     gc.collect()
     # a Python writer formatting a block holds the stream until the block is done: it aborts then
-    assert _within(30, lambda: not list(tmp_path.iterdir())), list(tmp_path.iterdir())
-
-
-def test_a_write_that_takes_no_bytes_is_an_error_not_a_loop(monkeypatch):
-    monkeypatch.setattr(csvstream.os, "write", lambda fd, data: 0)
-    with pytest.raises(OSError, match="the file took no bytes"):
-        csvstream._write_all(1, b"abc")
-
-
-def _os_threads() -> int:
-    return len(os.listdir("/proc/self/task"))
-
-
-@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="counts threads in /proc")
-def test_writer_threads_are_reused_and_at_most_four_wait(tmp_path):
-    """Ten tables at once take ten writer threads; closed, four stay parked for the next tables
-    (a table no longer costs a thread's start and join) and the rest end. Each file is exact."""
-    if csvwrite.formatter_status() != "compiled":
-        pytest.fail(f"the compiled CSV formatter is unavailable: {csvwrite.formatter_status()}")
-    full = _table(2000, seed=21)
-    full = {k: v.astype(np.float64) for k, v in full.items()}  # numeric: the compiled writer
-    want = csvwrite.csv_bytes(full)
-    for stream in [csvstream.CSVStream(tmp_path / "warm.csv", full) for _ in range(4)]:
-        stream.close(2000)  # four threads parked
-    before = _os_threads()
-    streams = [csvstream.CSVStream(tmp_path / f"r{i}.csv", full, chunk_bytes=4096) for i in range(10)]
-    for s in streams:
-        s.rows_ready(2000)
-    assert _os_threads() == before + 6  # four parked ones taken, six started
-    for s in streams:
-        s.close(2000)
-    deadline = time.monotonic() + 10
-    while _os_threads() > before and time.monotonic() < deadline:
-        time.sleep(0.01)
-    assert _os_threads() == before  # the six beyond MAX_PARKED ended
-    assert all((tmp_path / f"r{i}.csv").read_bytes() == want for i in range(10))
-    again = csvstream.CSVStream(tmp_path / "again.csv", full)
-    assert _os_threads() == before  # a parked thread took it
-    again.close(2000)
-    assert (tmp_path / "again.csv").read_bytes() == want
-
-
-@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
-def test_a_forked_child_leaves_the_parents_table_alone_and_streams_its_own(tmp_path, writer):
-    """A child forked while a table is open: dropping or aborting the parent's stream there
-    neither removes the parent's temporary nor waits for a writer the child does not have;
-    saying rows ready or closing it there is refused; a table of its own is written (its
-    writer pool starts empty)."""
-    import gc
-
-    full = _numeric(3000, seed=5)
-    want = csvwrite.csv_bytes(full)
-    stream = csvstream.CSVStream(tmp_path / "parent.csv", full, chunk_bytes=2000)
-    assert isinstance(stream._writer, csvstream._CWriter) == (writer == "compiled")
-    stream.rows_ready(1000)
-    pid = os.fork()
-    if pid == 0:  # the child: any failure is its exit code
-        code = 1
-        try:
-            with pytest.raises(ValueError, match="opened by process"):
-                stream.rows_ready(2000)  # the writer's lock: perhaps held at the fork, for ever here
-            with pytest.raises(ValueError, match="opened by process"):
-                stream.close(3000)
-            stream.abort()
-            mine = csvstream.CSVStream(tmp_path / "child.csv", full)
-            mine.rows_ready(3000)
-            mine.close(3000)
-            code = 0 if (tmp_path / "child.csv").read_bytes() == want else 2
-            del stream
-            gc.collect()
-        finally:
-            os._exit(code)
-    deadline = time.monotonic() + 60
-    while (done := os.waitpid(pid, os.WNOHANG)) == (0, 0) and time.monotonic() < deadline:
-        time.sleep(0.01)
-    if done == (0, 0):
-        os.kill(pid, 9)
-        os.waitpid(pid, 0)
-        pytest.fail("the child hung")
-    assert os.waitstatus_to_exitcode(done[1]) == 0
-    stream.close(3000)
-    assert (tmp_path / "parent.csv").read_bytes() == want
-
-
-def test_the_compiled_writer_creates_the_file_itself_and_a_failure_there_names_the_users_file(
-    tmp_path, monkeypatch
-):
-    """The temporary is created by the writer thread (O_EXCL): a name that exists already is
-    refused at the next call, as an error about the user's file (never the temporary's name),
-    and the file of that name, not the toolbox's, stays."""
-    from dmeda_ctrl.errors import OutputPathError
-    from dmeda_ctrl.io import temporaries
-
-    if csvwrite.formatter_status() != "compiled":
-        pytest.fail(f"the compiled CSV formatter is unavailable: {csvwrite.formatter_status()}")
-    full = _numeric(500, seed=2)
-    stream = csvstream.CSVStream(tmp_path / "ok.csv", full)
-    assert stream._fd == -1  # nothing opened on this thread
-    stream.close(500)
-    assert (tmp_path / "ok.csv").read_bytes() == csvwrite.csv_bytes(full)
-    umask = os.umask(0)
-    os.umask(umask)
-    assert (tmp_path / "ok.csv").stat().st_mode & 0o777 == 0o666 & ~umask  # as any new file's
-    monkeypatch.setattr(temporaries.os, "urandom", lambda n: b"\x01" * n)
-    taken = tmp_path / f".run.csv.dmeda-tmp-{os.getpid()}-{'01' * 6}.csv"
-    taken.write_text("another's")
-    stream = csvstream.CSVStream(tmp_path / "run.csv", full)
-    with pytest.raises(OutputPathError, match=r"cannot write '.*run\.csv': File exists") as err:
-        stream.rows_ready(250)  # raises if the writer has failed by now, else the close does
-        stream.close(500)
-    assert "dmeda-tmp" not in str(err.value)
-    assert not (tmp_path / "run.csv").exists()
-    assert taken.read_text() == "another's"  # not the toolbox's file: left alone
-
-
-@pytest.mark.skipif(not hasattr(os, "fork"), reason="sets RLIMIT_FSIZE (POSIX)")
-def test_a_failed_block_write_of_the_compiled_writer_reaches_the_producer_and_leaves_nothing(tmp_path):
-    """A file size limit (RLIMIT_FSIZE, 64 KiB) makes the writer's block write fail after the
-    header: EFBIG at the next call, the temporary removed."""
-    import resource
-
-    if csvwrite.formatter_status() != "compiled":
-        pytest.fail(f"the compiled CSV formatter is unavailable: {csvwrite.formatter_status()}")
-    full = _numeric(4000, seed=3)  # about 300 KB of text
-    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
-    resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 16, hard))
-    try:
-        stream = csvstream.CSVStream(tmp_path / "r.csv", full, chunk_bytes=1 << 15)
-        with pytest.raises(
-            OSError, match=r"cannot write .*r\.csv.: File too large"
-        ):  # at a later chunk, or at the close
-            for rows in range(100, 4001, 100):
-                stream.rows_ready(rows)
-                time.sleep(1e-3)
-            stream.close(4000)
-    finally:
-        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
-    stream.abort()
-    assert list(tmp_path.iterdir()) == []
-
-
-def test_a_stream_dropped_while_the_python_writer_formats_its_block_is_aborted_by_that_writer(
-    tmp_path, monkeypatch
-):
-    """The writer's own reference is the last one: released after its block, the stream's
-    __del__ (an abort) runs on the writer thread and must not wait for that very block (it did,
-    forever, and the temporary stayed)."""
-    import threading
-
-    monkeypatch.setattr(csvstream, "_C_WRITER", False)
-    stream = csvstream.CSVStream(tmp_path / "r.csv", _table(2000, seed=14))
-    blocks = stream._writer._blocks
-    rows, started, go = blocks.rows, threading.Event(), threading.Event()
-
-    def held_rows(*args, **kwargs):
-        started.set()
-        go.wait(30)
-        yield from rows(*args, **kwargs)
-
-    blocks.rows = held_rows
-    stream.rows_ready(100)
-    assert started.wait(30)  # the writer holds the stream (a strong reference) in its block
-    del stream
-    go.set()
-    assert _within(10, lambda: not list(tmp_path.iterdir())), list(tmp_path.iterdir())
-
-
-def test_a_stream_in_a_cycle_collected_as_its_python_writer_takes_a_block_is_aborted(tmp_path, monkeypatch):
-    """The collector clears the writer's weak reference, then runs __del__ (an abort, which
-    waits for the writer's block): the writer, finding its stream gone, must still end the
-    block (it returned with the block unfinished: the collection waited forever)."""
-    import gc
-    import threading
-    import weakref
-
-    monkeypatch.setattr(csvstream, "_C_WRITER", False)
-    stream = csvstream.CSVStream(tmp_path / "r.csv", _table(2000, seed=15))
-    stream.cycle = stream  # collected by the cycle collector only
-    gone, main, real, taken = weakref.ref(stream), threading.get_ident(), time, threading.Event()
-
-    class HeldClock:  # the writer, having taken its block, reads its clock until the stream is unreachable
-        def __getattr__(self, name):
-            return getattr(real, name)
-
-        def thread_time(self):
-            if threading.get_ident() != main:
-                taken.set()
-            deadline = real.monotonic() + 30
-            while threading.get_ident() != main and gone() is not None and real.monotonic() < deadline:
-                real.sleep(1e-3)
-            return real.thread_time()
-
-    monkeypatch.setattr(csvthreads, "time", HeldClock())
-    stream.rows_ready(100)
-    assert taken.wait(30)  # the writer has taken rows 0..99
-    del stream
-    collector = threading.Thread(target=gc.collect, daemon=True)
-    collector.start()
-    collector.join(10)
-    assert not collector.is_alive(), "the collection hung in the stream's abort"
-    assert list(tmp_path.iterdir()) == []
+    assert tables.within(30, lambda: not list(tmp_path.iterdir())), list(tmp_path.iterdir())
 
 
 def test_a_stream_dropped_unclosed_is_aborted_at_once_not_at_a_cyclic_collection(tmp_path, writer):
@@ -620,93 +300,40 @@ def test_a_stream_dropped_unclosed_is_aborted_at_once_not_at_a_cyclic_collection
     dropped, it aborts there and then, even with the cyclic collector off."""
     import gc
 
-    stream = csvstream.CSVStream(tmp_path / "r.csv", _numeric(3000, seed=16))
+    stream = csvstream.CSVStream(tmp_path / "r.csv", tables.numeric(3000, seed=16))
     stream.rows_ready(1000)
-    assert _within(30, lambda: list(tmp_path.iterdir()))  # the compiled writer has created its temporary
+    assert tables.within(
+        30, lambda: list(tmp_path.iterdir())
+    )  # the compiled writer has created its temporary
     gc.disable()
     try:
         del stream
         # at once, or (a Python writer formatting a block holds the stream) when that block is
         # done: never only at a cyclic collection, which is off
-        assert _within(30, lambda: not list(tmp_path.iterdir())), list(tmp_path.iterdir())
+        assert tables.within(30, lambda: not list(tmp_path.iterdir())), list(tmp_path.iterdir())
     finally:
         gc.enable()
-
-
-@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="counts threads in /proc")
-def test_a_parked_writer_whose_buffer_cannot_grow_goes_back_to_the_pool(tmp_path):
-    """The growth of a parked thread's buffer fails (a fault injected) while another table ends
-    and fills the pool: the thread must park all the same, not wait for ever outside the pool
-    (a thread and its buffer lost).  A C program around csvfmt.c, with realloc replaced."""
-    import subprocess
-    from pathlib import Path
-
-    from dmeda_ctrl.fmu import build
-
-    source = Path(__file__).resolve().parent / "fixtures" / "fmu" / "csvstream_pool.c"
-    c_dir = Path(csvwrite.__file__).resolve().parent / "c"
-    (tmp_path / "csvfmt_pow10.h").write_text(csvwrite._header())
-    program, files = tmp_path / "csvstream_pool", tmp_path / "tables"
-    files.mkdir()
-    cc = [build.find_compiler(), "-O1", "-pthread", f"-I{c_dir}", f"-I{tmp_path}", str(source)]
-    subprocess.run([*cc, "-o", str(program)], check=True, capture_output=True, timeout=120)
-    run = subprocess.run([str(program), str(files)], capture_output=True, text=True, timeout=60)
-    assert run.returncode == 0, run.stdout + run.stderr
 
 
 def test_a_file_name_with_a_nul_is_refused_before_any_file_is_made(tmp_path, writer):
     """As os.open refuses it: the compiled writer opened the name cut at the NUL (another file,
     left behind with the whole table, the error only at the rename)."""
     with pytest.raises(ValueError, match="embedded null byte"):
-        csvstream.CSVStream(os.path.join(tmp_path, "a\0b.csv"), _numeric(30, seed=17))
+        csvstream.CSVStream(os.path.join(tmp_path, "a\0b.csv"), tables.numeric(30, seed=17))
     assert list(tmp_path.iterdir()) == []
-
-
-def test_a_compiled_writer_gone_to_sleep_is_woken_by_the_next_rows_not_only_by_the_close(tmp_path):
-    """The producer only stores the word of ready rows while the writer spins for them; once the
-    writer has slept (after its 0.5 ms of spinning) the next rows_ready must wake it, so the rows
-    are written before close() (the file grows to the whole table while the stream is open)."""
-    full = _numeric(3000, seed=11)
-    expected = csvwrite.csv_bytes(full)
-    stream = csvstream.CSVStream(tmp_path / "run.csv", full, chunk_bytes=4096)
-    try:
-        assert isinstance(stream._writer, csvstream._CWriter)
-        asleep = _within(5, lambda: stream._writer._words[1])
-        assert asleep, "the writer never went to sleep waiting for rows"
-        stream.rows_ready(len(full["time"]))
-        assert _within(5, lambda: _size(stream._tmp) == len(expected))  # written before the close
-    finally:
-        stream.close(len(full["time"]))
-    assert (tmp_path / "run.csv").read_bytes() == expected
-
-
-def test_rows_fewer_than_a_block_that_wait_are_written_before_the_close(tmp_path):
-    """A writer takes whole blocks while rows keep coming; rows that wait (the producer has
-    paused, or ended its run and builds its result) are written as they are, not left for
-    close() to wait for."""
-    full = _numeric(5000, seed=13)
-    stream = csvstream.CSVStream(tmp_path / "run.csv", full)  # one block holds them all
-    try:
-        assert isinstance(stream._writer, csvstream._CWriter)
-        stream.rows_ready(40)
-        expected = len(csvwrite.csv_bytes({k: v[:40] for k, v in full.items()}))
-        assert _within(5, lambda: _size(stream._tmp) == expected)  # the 40 rows, with the stream open
-    finally:
-        stream.close(5000)
-    assert (tmp_path / "run.csv").read_bytes() == csvwrite.csv_bytes(full)
 
 
 def test_a_committed_table_is_renamed_by_the_writer_while_the_caller_goes_on(tmp_path, writer):
     """commit(): the compiled writer writes the rest, closes the file and renames it into place on
     its own thread (the whole table is there before close); the other writers leave it all to
     close(). Either way close() ends with the same bytes and nothing else in the folder."""
-    full = _numeric(700, seed=21)
+    full = tables.numeric(700, seed=21)
     path = tmp_path / "r.csv"
     stream = csvstream.CSVStream(path, full)
     stream.rows_ready(300)
     stream.commit(700)
     if writer == "compiled":
-        assert _within(10.0, path.exists) and path.read_bytes() == csvwrite.csv_bytes(full)
+        assert tables.within(10.0, path.exists) and path.read_bytes() == csvwrite.csv_bytes(full)
     else:
         time.sleep(0.05)
         assert not path.exists()
@@ -719,7 +346,7 @@ def test_a_commit_to_a_staged_output_is_left_to_its_transaction(tmp_path, writer
     """A declared output is renamed by its OutputFiles when the command succeeds, not by the writer."""
     from dmeda_ctrl.io import OutputFiles
 
-    path, full = tmp_path / "r.csv", _numeric(200, seed=24)
+    path, full = tmp_path / "r.csv", tables.numeric(200, seed=24)
     with OutputFiles({"--csv": path}):
         stream = csvstream.CSVStream(path, full)
         stream.commit(200)
@@ -734,11 +361,11 @@ def test_an_abort_after_the_commit_keeps_the_whole_table_and_a_failed_rename_nam
     user's path, the temporary goes and the folder is left as it was."""
     from dmeda_ctrl.errors import OutputPathError
 
-    full = _numeric(500, seed=22)
+    full = tables.numeric(500, seed=22)
     path = tmp_path / "r.csv"
     stream = csvstream.CSVStream(path, full)
     stream.commit(500)
-    assert _within(10.0, path.exists)
+    assert tables.within(10.0, path.exists)
     stream.abort()
     assert path.read_bytes() == csvwrite.csv_bytes(full) and os.listdir(tmp_path) == ["r.csv"]
     folder = tmp_path / "taken.csv"
@@ -753,11 +380,11 @@ def test_an_abort_after_the_commit_keeps_the_whole_table_and_a_failed_rename_nam
 
 def test_a_close_after_a_commit_must_end_where_the_commit_did(tmp_path):
     """close(30) after commit(40) is refused; the commit stands (its 40 rows are in place)."""
-    full = _numeric(50, seed=23)
+    full = tables.numeric(50, seed=23)
     path = tmp_path / "r.csv"
     stream = csvstream.CSVStream(path, full)
     stream.commit(40)
-    assert _within(10.0, path.exists)
+    assert tables.within(10.0, path.exists)
     with pytest.raises(ValueError, match="a table of 30 rows: 40 were committed, 50 at most"):
         stream.close(30)
     assert path.read_bytes() == csvwrite.csv_bytes({k: v[:40] for k, v in full.items()})
@@ -770,7 +397,7 @@ def test_a_commit_with_much_left_shares_it_and_close_renames(tmp_path):
     after a pause (a run building its result) close() takes the rest from the back and renames
     the file (nothing is in place before it); the same bytes, the writer's share grown by the
     pause."""
-    full = _numeric(9000, seed=25)
+    full = tables.numeric(9000, seed=25)
     path = tmp_path / "r.csv"
     stream = csvstream.CSVStream(path, full)
     stream.commit(9000)
@@ -786,12 +413,12 @@ def test_a_shared_rest_the_writer_has_done_by_the_close_is_left_to_it(tmp_path):
     """The commit shared 9000 rows; by close() the writer has written them all (waited for
     here): close() asks again, finds little left and leaves the writer the end, its rename
     included (no row formatted on the closing thread); the same bytes."""
-    full = _numeric(9000, seed=27)
+    full = tables.numeric(9000, seed=27)
     expected, path = csvwrite.csv_bytes(full), tmp_path / "r.csv"
     stream = csvstream.CSVStream(path, full)
     stream.commit(9000)
     assert not stream._writer_ends
-    assert _within(10, lambda: _size(stream._tmp) == len(expected))
+    assert tables.within(10, lambda: tables.size(stream._tmp) == len(expected))
     stream.close(9000)
     assert stream._writer_ends and stream.stats["tail_rows"] == 0
     assert path.read_bytes() == expected and os.listdir(tmp_path) == ["r.csv"]
@@ -801,7 +428,7 @@ def test_a_shared_rest_the_writer_has_done_by_the_close_is_left_to_it(tmp_path):
 def test_a_shared_rest_names_the_tables_first_non_finite_value(tmp_path, where):
     """A NaN in the part the closing thread takes from the back, in the writer's part too, or
     in the writer's only: close() names the first of the table and leaves nothing."""
-    full = _numeric(9000, seed=26)
+    full = tables.numeric(9000, seed=26)
     for row in where:
         full["x"][row] = np.nan
     stream = csvstream.CSVStream(tmp_path / "r.csv", full)
@@ -809,22 +436,4 @@ def test_a_shared_rest_names_the_tables_first_non_finite_value(tmp_path, where):
         DivergenceError, match=rf"non-finite value \(nan\) of x at t = .* \(row {where[0] + 1}\)"
     ):
         stream.close(9000)
-    assert list(tmp_path.iterdir()) == []
-
-
-def test_an_interrupt_as_the_compiled_writer_starts_leaks_no_writer_and_no_file(tmp_path, monkeypatch):
-    """A KeyboardInterrupt right after the C open returns (before its handle is kept): the writer
-    is stopped and freed (it would have created the file later) and the temporary is gone."""
-    freed = _count_frees(monkeypatch)
-
-    class Interrupted:
-        @staticmethod
-        def from_address(address):
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(csvthreads, "_WORDS", Interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        csvstream.CSVStream(tmp_path / "run.csv", {"time": np.zeros(300)})
-    assert len(freed) == 1 and freed[0]
-    time.sleep(0.05)
     assert list(tmp_path.iterdir()) == []
