@@ -27,7 +27,7 @@ import contextlib
 import os
 import time
 from collections.abc import Iterator, Mapping
-from typing import Any, NoReturn
+from typing import Any, NoReturn, cast
 
 import numpy as np
 
@@ -296,9 +296,7 @@ class CSVStream:
         goes on from the front, until they meet: neither waits for the other, whenever this
         thread begins (after a commit, the writer has gone on meanwhile: what it has not taken is
         asked again, and if it is little now, it is the writer's after all)."""
-        writer = self._writer
-        if not isinstance(writer, _CWriter):
-            return rows, []
+        writer = cast(_CWriter, self._writer)  # close() comes here with the compiled writer only
         if self._committed < 0:
             ends = writer.end(rows) == rows
         elif not self._writer_ends:  # shared at the commit: what is left now may be little
