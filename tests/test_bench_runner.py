@@ -70,7 +70,7 @@ def test_table1_shows_a_progress_bar_in_a_terminal(tmp_path: Path) -> None:
     frames = _bars(text, "table1")
     # --quick: 2 runs x 5 algorithms x 2 functions, counted by the inner pool's bar
     assert frames and {total for _, total in frames} == {"20"}, text[-2000:]
-    assert max(int(done) for done, _ in frames) >= 1
+    assert max(int(done) for done, _ in frames) >= 1, text[-3000:]  # what was read, to tell why
 
 
 def test_progress_default_follows_the_enclosing_executor() -> None:

@@ -94,30 +94,29 @@ static inline uint64_t strip_zeros(uint64_t d, int *k) {
     return d;
 }
 
-/* The shortest, closest decimal d 10^k (d without trailing zeros) of a finite v > 0, by
-   Schubfach: the formatter's path for powers of two (below, the other doubles take Dragonbox). */
+/* The shortest, closest decimal d 10^k (d without trailing zeros) of a power of two v = 2^q
+   (a normal double with no fraction bits), by Schubfach: the formatter's path for the doubles
+   whose lower neighbour is closer than the upper one (below, the others take Dragonbox).  With
+   c = 2^52, v's rounding interval is [c - 1/4, c + 1/2] 2^q, closed (c is even). */
 static uint64_t schubfach(uint64_t bits, int *K) {
-    int be = (int)(bits >> 52);
-    uint64_t t = bits & 0xFFFFFFFFFFFFFull, c = be ? t | (1ull << 52) : t;
-    int q = be ? be - 1075 : -1074, even = !(c & 1);
-    int wide = t != 0 || be <= 1; /* else a power of two: the lower neighbour is closer */
-    /* k = floor(log10 2^q), or floor(log10 (3/4) 2^q); b = floor(log2 10^-k): the tests check
-       these integer forms for every q */
-    int k = wide ? (q * 78913) >> 18 : (q * 157827 - 65536) >> 19;
+    int q = (int)(bits >> 52) - 1075;
+    /* k = floor(log10 (3/4) 2^q); b = floor(log2 10^-k): the tests check these integer forms
+       for every q */
+    int k = (q * 157827 - 65536) >> 19;
     int h = q + ((-k * 1741647) >> 19) + 1; /* 1 <= h <= 4 */
     const uint64_t *g = G[k - G_K_MIN];
-    uint64_t cb = c << 2, cbl = cb - 2 + !wide, cbr = cb + 2; /* in quarters of 2^q */
+    uint64_t cb = 1ull << 54, cbl = cb - 1, cbr = cb + 2; /* c and its interval's ends in quarters of 2^q */
     uint64_t vb = round_to_odd(g, cb << h), vbl = round_to_odd(g, cbl << h);
     uint64_t vbr = round_to_odd(g, cbr << h); /* 4 10^-k v and its interval's ends */
     uint64_t s = vb >> 2, sp10 = s / 10 * 10, tp10 = sp10 + 10;
-    /* a multiple of ten units in the interval (closed when c is even): at most one fits */
-    int upin = vbl + !even <= sp10 << 2, wpin = (tp10 << 2) + !even <= vbr;
+    /* a multiple of ten units in the (closed) interval: at most one fits */
+    int upin = vbl <= sp10 << 2, wpin = (tp10 << 2) <= vbr;
     if (__builtin_expect(upin != wpin, 0)) {
         *K = k + 1;
         return strip_zeros((upin ? sp10 : tp10) / 10, K);
     }
     /* else s or s + 1 (neither a multiple of ten here): the one inside, or the closer */
-    int uin = vbl + !even <= s << 2, win = ((s + 1) << 2) + !even <= vbr;
+    int uin = vbl <= s << 2, win = ((s + 1) << 2) <= vbr;
     int64_t above = (int64_t)(vb - ((2 * s + 1) << 1)); /* 4 (scaled v - s - 1/2) */
     int pick_s = (uin & !win) | ((uin == win) & ((above < 0) | ((above == 0) & !(s & 1))));
     *K = k;
