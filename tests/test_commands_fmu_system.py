@@ -15,8 +15,8 @@ import pytest
 from test_fmu_system import _fixed_step_fmu
 
 
-def _robot_system(tmp_path) -> str:
-    """The plant FMU (FMI 2 CS) and the DME-DA controller as a native block, 0.2 s at 1 ms."""
+def _robot_system(tmp_path, duration: float = 0.2) -> str:
+    """The plant FMU (FMI 2 CS) and the DME-DA controller as a native block, *duration* at 1 ms."""
     (tmp_path / "robot.fmu").write_bytes(cache.plant_fmu(2).read_bytes())
     lines = [
         "[fmus]",
@@ -28,7 +28,7 @@ def _robot_system(tmp_path) -> str:
         lines += ["[[connections]]", f'from = "plant.{n}"', f'to = "ctrl.{n}"']
     for n in ("tau_r", "tau_l"):
         lines += ["[[connections]]", f'from = "ctrl.{n}"', f'to = "plant.{n}"']
-    lines += ["[simulation]", "step = 1e-3", "duration = 0.2"]
+    lines += ["[simulation]", "step = 1e-3", f"duration = {duration}"]
     toml = tmp_path / "sys.toml"
     toml.write_text("\n".join(lines) + "\n")
     return str(toml)
@@ -171,21 +171,7 @@ def test_an_export_the_system_cannot_make_is_refused_before_the_run(tmp_path, mo
 
 
 def test_cosim_system_file_cli(cli, tmp_path):
-    plant = tmp_path / "robot.fmu"
-    plant.write_bytes(cache.plant_fmu(2).read_bytes())
-    lines = [
-        "[fmus]",
-        'plant = "robot.fmu"',
-        "[blocks]",
-        'ctrl = { kind = "dmeda-controller", reference = "line" }',
-    ]
-    for n in ("x", "y", "theta", "v", "omega"):
-        lines += ["[[connections]]", f'from = "plant.{n}"', f'to = "ctrl.{n}"']
-    for n in ("tau_r", "tau_l"):
-        lines += ["[[connections]]", f'from = "ctrl.{n}"', f'to = "plant.{n}"']
-    lines += ["[simulation]", "step = 1e-3", "duration = 0.3"]
-    toml = tmp_path / "sys.toml"
-    toml.write_text("\n".join(lines) + "\n")
+    toml = _robot_system(tmp_path, duration=0.3)
     csv = tmp_path / "out.csv"
     proc = cli("fmu", "cosim", "--system", str(toml), "--csv", str(csv), "--json")
     assert proc.returncode == 0, proc.stderr
