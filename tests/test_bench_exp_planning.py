@@ -228,3 +228,26 @@ def test_fmu_thread_rows_give_the_speedup_over_one_thread():
     }
     assert rows[1]["speedup"] == pytest.approx(1.5, rel=1e-15) and rows[1]["speedup_median_of_rounds"] == 1.4
     assert rows[1]["control_two_threads_hashing"] == 1.9
+
+
+def test_fmu_thread_tables_are_those_measured_heavy_and_light():
+    """One table per measured case: ``threads`` (heavy FMUs) and ``threads_light``; none left out."""
+    from dmeda_ctrl.bench.exp_planning import _thread_tables
+
+    def par(substeps: int, one: float, two: float) -> dict:
+        return {
+            "us_per_step": {"1": one, "2": two},
+            "threads_used": 2,
+            "speedup_rounds": one / two,
+            "control_speedup": 1.9,
+            "fmus": 4,
+            "substeps": substeps,
+            "rounds": 5,
+            "cpu_count": 2,
+        }
+
+    tables = _thread_tables({"threads": par(10_000, 800.0, 410.0), "threads_light": par(100, 8.0, 5.0)})
+    assert [t.name for t in tables] == ["fmu_threads", "fmu_threads_light"]
+    assert "4 CS FMUs x 100 internal steps" in tables[1].title
+    assert tables[1].rows[1]["speedup"] == pytest.approx(1.6, rel=1e-15)
+    assert [t.name for t in _thread_tables({"threads": None, "threads_light": None})] == []

@@ -71,7 +71,11 @@ def test_threads_give_bitwise_the_numbers_of_one_thread(order, widest):
     one = _runs(order, 1)
     assert one.meta["threads"] == 1 and _runs(order, 2).meta["threads"] == 2
     assert _runs(order, 8).meta["threads"] == widest
-    assert _runs(order, 2).meta["loop"] == "python (2 threads step the FMUs (Python threads))"
+    # Jacobi: the compiled loop's worker threads; Gauss-Seidel waves: Python threads
+    said = (
+        "compiled" if order == "jacobi" else "python (2 threads step the Gauss-Seidel waves (Python threads))"
+    )
+    assert _runs(order, 2).meta["loop"] == said
     for threads in (2, 8):
         other = _runs(order, threads)
         assert other.outputs.keys() == one.outputs.keys()
@@ -96,6 +100,74 @@ def test_an_fmu_stopping_in_a_parallel_step_ends_the_run_as_with_one_thread():
     assert three.stopped == one.stopped and np.array_equal(three.time, one.time)
     for key, values in one.outputs.items():
         assert np.array_equal(three.outputs[key], values), key
+
+
+def test_the_compiled_threads_give_the_python_threads_numbers_and_end_with_the_run(monkeypatch):
+    """The compiled loop's worker threads against the Python threads (DMEDA_FMU_COMPILED_LOOP=0),
+    Jacobi, three threads for four FMUs (chunks of 2, 1, 1): the same values bitwise; the workers
+    end with the run (the process's thread count back where it was)."""
+    import os
+
+    def count() -> int:
+        return len(os.listdir("/proc/self/task")) if os.path.isdir("/proc/self/task") else 0
+
+    before = count()
+    compiled = _runs("jacobi", 3)
+    assert compiled.meta["loop"] == "compiled" and compiled.meta["threads"] == 3
+    assert count() == before
+    monkeypatch.setenv("DMEDA_FMU_COMPILED_LOOP", "0")
+    with _ring(order="jacobi", threads=3) as system:
+        python = system.run(0.3, 0.01)
+    assert python.meta["loop"].startswith("python") and python.meta["threads"] == 3
+    for key, values in python.outputs.items():
+        assert np.array_equal(compiled.outputs[key], values), key
+
+
+def test_two_fmus_stopping_in_one_step_of_the_compiled_threads_end_it_where_it_began():
+    """Two Stair FMUs request termination at t = 9 s in the same step, on two compiled threads:
+    as with one thread, the step is not completed (the run ends at its start, 8.5 s); one
+    stopping FMU ends it at 9 s."""
+    stair = cache.reference_fmu("Stair", 2)
+    ends = {}
+    for n_stairs in (1, 2):
+        for threads in (1, 2):
+            # two threads: s0 and o0 on the caller's, the second Stair (or o1) on the worker
+            blocks = [FMUBlock("s0", stair), FMUBlock("o0", oscillator_fmu())]
+            blocks.append(FMUBlock("s1", stair) if n_stairs == 2 else FMUBlock("o1", oscillator_fmu()))
+            with System(blocks, options=SystemOptions(threads=threads)) as system:
+                res = system.run(10.0, 0.5)
+            assert res.meta["loop"] == "compiled" and res.meta["threads"] == threads
+            ends[n_stairs, threads] = (res.stopped["kind"], float(res.time[-1]))
+    assert ends[1, 1] == ends[1, 2] == ("terminate", 9.0)
+    # the one stopping FMU on the worker thread: the same end
+    blocks = [FMUBlock("o0", oscillator_fmu()), FMUBlock("o1", oscillator_fmu()), FMUBlock("s1", stair)]
+    with System(blocks, options=SystemOptions(threads=2)) as system:
+        res = system.run(10.0, 0.5)
+    assert (res.stopped["kind"], float(res.time[-1]), res.meta["threads"]) == ("terminate", 9.0, 2)
+    assert ends[2, 1] == ends[2, 2] == ("terminate", 8.5)
+
+
+def test_threads_the_compiled_loop_cannot_start_are_an_error_naming_them(monkeypatch):
+    """No worker thread could be started: FMUError naming how many, nothing left running."""
+    from dmeda_ctrl.errors import FMUError
+    from dmeda_ctrl.fmu import cloop
+
+    real = cloop._library()
+
+    class NoThreads:
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        @staticmethod
+        def dmeda_cloop_pool_new(*args):
+            return None
+
+    monkeypatch.setattr(cloop, "_library", lambda: NoThreads())
+    with (
+        _ring(order="jacobi", threads=2) as system,
+        pytest.raises(FMUError, match="cannot start 1 worker thread to step the FMUs"),
+    ):
+        system.run(0.05, 0.01)
 
 
 def test_only_co_simulation_fmus_go_to_the_threads():

@@ -414,17 +414,25 @@ def fmu(ctx: BenchContext) -> ExperimentResult:
         tables.append(
             Table("fmu_peers", "µs per step beside FMPy and libcosim", _peer_rows(peers), timing=True)
         )
-    par = data.get("threads")
-    if par:
-        title = (
-            f"Parallel stepping: {par['fmus']} CS FMUs x {par['substeps']} internal steps, "
-            f"wall-time medians of {par['rounds']} interleaved rounds ({par['cpu_count']} CPUs)"
-        )
-        tables.append(Table("fmu_threads", title, _thread_rows(par), timing=True))
+    tables += _thread_tables(data)
     res = ExperimentResult("fmu", "FMU co-simulation speed", tables, data=data)
     for what, why in (peers.get("skipped") or {}).items():
         res.notes.append(f"{what} left out: {why}")
     return res
+
+
+def _thread_tables(data: dict[str, Any]) -> list[Table]:
+    """The parallel-stepping tables of the heavy and the light FMUs (those measured)."""
+    tables = []
+    for key, name in (("threads", "fmu_threads"), ("threads_light", "fmu_threads_light")):
+        par = data.get(key)
+        if par:
+            title = (
+                f"Parallel stepping: {par['fmus']} CS FMUs x {par['substeps']} internal steps, "
+                f"wall-time medians of {par['rounds']} interleaved rounds ({par['cpu_count']} CPUs)"
+            )
+            tables.append(Table(name, title, _thread_rows(par), timing=True))
+    return tables
 
 
 def _thread_rows(par: dict[str, Any]) -> list[dict[str, Any]]:

@@ -51,7 +51,11 @@ from .reader import open_fmu
 from .system import System
 from .threadbench import thread_benchmark
 
-__all__ = ["cosim_benchmark", "hand_loop"]
+__all__ = ["cosim_benchmark", "hand_loop", "LIGHT_SUBSTEPS"]
+
+#: Internal RK4 steps a communication step of the light FMUs of the parallel-stepping case
+#: (some microseconds a ``doStep``; the heavy case takes the thread benchmark's default).
+LIGHT_SUBSTEPS = 100
 
 
 def hand_loop(fmu_path: str | Path, loop: Any, duration: float, step: float) -> dict[str, Any]:
@@ -189,7 +193,8 @@ def cosim_benchmark(
         a hand-written FMPy loop and libcosim) into ``peers``.
     threads : int
         Threads of :func:`~dmeda_ctrl.fmu.threadbench.thread_benchmark` (four heavy CS FMUs
-        with 1 and *threads* threads, into ``threads``); 0 leaves it out.
+        with 1 and *threads* threads, into ``threads``; four light ones, :data:`LIGHT_SUBSTEPS`
+        internal steps a communication step, into ``threads_light``); 0 leaves them out.
     stream_duration : float, optional
         Simulated time of the peer benchmark's runs with the CSV written while stepping
         (default *duration*).
@@ -226,8 +231,11 @@ def cosim_benchmark(
             if peers
             else None
         )
-        par = (
-            thread_benchmark(Path(tmp), duration, rounds=max(3, int(repeats)), threads=threads)
+        rounds = max(3, int(repeats))
+        par = thread_benchmark(Path(tmp), duration, rounds=rounds, threads=threads) if threads else None
+        # FMUs of some microseconds a step: what a hand-over between threads costs
+        light = (
+            thread_benchmark(Path(tmp), duration, rounds=rounds, threads=threads, substeps=LIGHT_SUBSTEPS)
             if threads
             else None
         )
@@ -250,6 +258,7 @@ def cosim_benchmark(
         "native_compiled": bool(sim.compiled),
         "peers": peer,
         "threads": par,
+        "threads_light": light,
         "note": "CPU time of the stepping loop (master, hand); native = models.simulation rk4 "
         "(compiled, with outputs); best of interleaved repeats on a shared 2-core machine",
     }

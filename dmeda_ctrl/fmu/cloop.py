@@ -10,6 +10,16 @@ of :func:`~dmeda_ctrl.fmu.build.find_compiler` once and kept in the user cache,
 steps without returning to Python: the same calls in the same order, so the same numbers.
 A failing call returns to Python, which raises what the Python loop raises. Without a C
 compiler (or with ``DMEDA_FMU_COMPILED_LOOP=0``) the runner keeps its Python loop.
+
+With ``threads > 1`` under Jacobi, the FMUs' advances of a step (``doStep`` and the reads
+after it) are dealt, block by block in contiguous chunks, to worker threads of the C loop that
+live as long as the run; the caller's thread runs the first chunk. A step is handed over
+through a word per worker that both sides spin on (then sleep on a condition variable: between
+chunks and after the run the workers take no CPU), so a step costs some microseconds more
+than on one thread, not the tens of microseconds of waking a Python thread. Each block's calls
+are those of one thread, in the same order: the same numbers. A call that fails ends its
+block's step, the other blocks complete theirs, and the first failure in sequence order is
+raised (two blocks stopping in one step end the run at the step's start, as one thread does).
 """
 
 from __future__ import annotations
@@ -51,13 +61,19 @@ def _library() -> Any:
     lib = helper_library("cloop.c", "the loop")
     if isinstance(lib, str):
         return lib
+    p_op, p_int, p_long = ctypes.POINTER(_Op), ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_long)
+    steps = [ctypes.c_double, ctypes.c_double, ctypes.c_long, ctypes.c_long, ctypes.c_long, p_long, p_int]
     fn = lib.dmeda_cloop_run
-    p_op = ctypes.POINTER(_Op)
-    fn.argtypes = [p_op, ctypes.c_int, p_op, ctypes.c_int, p_op, ctypes.c_int, ctypes.c_double]
-    fn.argtypes += [ctypes.c_double, ctypes.c_long, ctypes.c_long, ctypes.c_long]
-    fn.argtypes += [ctypes.POINTER(ctypes.c_long), ctypes.POINTER(ctypes.c_int)]
+    fn.argtypes = [p_op, ctypes.c_int, p_op, ctypes.c_int, p_op, ctypes.c_int, *steps]
     fn.restype = ctypes.c_int
-    return fn
+    par = lib.dmeda_cloop_run_parallel
+    par.argtypes = [ctypes.c_void_p, p_op, ctypes.c_int, p_op, ctypes.c_int, *steps, p_int]
+    par.restype = ctypes.c_int
+    lib.dmeda_cloop_pool_new.argtypes = [p_op, p_int, p_int, ctypes.c_int]
+    lib.dmeda_cloop_pool_new.restype = ctypes.c_void_p
+    lib.dmeda_cloop_pool_free.argtypes = [ctypes.c_void_p]
+    lib.dmeda_cloop_pool_free.restype = None
+    return lib
 
 
 def _addr(fn: Any) -> int:
@@ -90,8 +106,8 @@ def why_not(plan: RunPlan) -> str | None:
         return f"coupling {opts.coupling} runs in Python"
     if plan.loops:
         return "an algebraic loop is solved by Newton iteration in Python"
-    if plan.threads > 1:
-        return f"{plan.threads} threads step the FMUs (Python threads)"
+    if plan.threads > 1 and opts.order == "gauss-seidel":
+        return f"{plan.threads} threads step the Gauss-Seidel waves (Python threads)"
     last = plan.t0 + plan.n * plan.h
     if plan.grid.size != plan.n + 1 or float(plan.grid[-1]) != last:
         return "the communication points are not t0 + k h (a shortened last step)"
@@ -125,10 +141,27 @@ class CompiledLoop:
         Per block of *seq*: read the outputs after ``doStep``.
     gauss_seidel : bool
         Copy and set each block's inputs just before its step (the latest values).
+    threads : int
+        Jacobi: the advances of a step on this many threads (compiled worker threads; the
+        blocks dealt in contiguous chunks of nearly equal size, the first to the caller's
+        thread), at most one a block.  Gauss-Seidel: 1.
+
+    Attributes
+    ----------
+    threads : int
+        Threads stepping the FMUs.
+    failed_blocks : int
+        After a failed step of several threads: how many blocks failed in it.
     """
 
     def __init__(
-        self, plan: RunPlan, recs: list[Any], seq: list[Any], reads: list[bool], gauss_seidel: bool = False
+        self,
+        plan: RunPlan,
+        recs: list[Any],
+        seq: list[Any],
+        reads: list[bool],
+        gauss_seidel: bool = False,
+        threads: int = 1,
     ) -> None:
         self.plan = plan
         self.fmus: list[FMUBlock] = [b for b in plan.blocks if isinstance(b, FMUBlock)]
@@ -153,7 +186,9 @@ class CompiledLoop:
             rec.append((_RECORD, 0, 0, arr.ctypes.data, view.ctypes.data, view.nbytes))
             self._fail.append(("record", None))
         adv: list[tuple[Any, ...]] = []
+        starts = []  # each block's first advance op
         for i, (blk, read) in enumerate(zip(seq, reads)):
+            starts.append(len(adv))
             fb = by_name[blk.name]
             if gauss_seidel and plan.copies[fb.name]:
                 self._pull(adv, fb)
@@ -167,7 +202,31 @@ class CompiledLoop:
         self._ex, self._rec, self._adv = (self._ops(x) for x in (ex, rec, adv))
         self._n = (len(ex), len(rec), len(adv))
         self.fail_k, self.fail_block = ctypes.c_long(-1), -1
-        self._fail_op = ctypes.c_int(-1)
+        self._fail_op, self._failed = ctypes.c_int(-1), ctypes.c_int(0)
+        self.failed_blocks = 0
+        self.threads, self._pool = 1, None
+        if threads > 1 and not gauss_seidel and len(seq) > 1:
+            self._start_pool([*starts, len(adv)], threads)
+
+    def _start_pool(self, block_start: list[int], threads: int) -> None:
+        """The compiled worker threads of *threads* contiguous chunks of blocks."""
+        chunks = np.array_split(np.arange(len(block_start) - 1), min(threads, len(block_start) - 1))
+        first = [int(c[0]) for c in chunks] + [len(block_start) - 1]
+        self._bounds = ((ctypes.c_int * len(block_start))(*block_start), (ctypes.c_int * len(first))(*first))
+        pool = self._fn.dmeda_cloop_pool_new(self._adv, *self._bounds, len(chunks))
+        if not pool:
+            n = len(chunks) - 1
+            raise FMUError(f"cannot start {n} worker thread{'s' * (n != 1)} to step the FMUs")
+        self._pool, self.threads = pool, len(chunks)
+
+    def close(self) -> None:
+        """End the worker threads (idempotent; a loop without them has nothing to end)."""
+        pool, self._pool = self._pool, None
+        if pool:
+            self._fn.dmeda_cloop_pool_free(pool)
+
+    def __del__(self) -> None:
+        self.close()
 
     def _exchange(self, ex: list[tuple[Any, ...]], b: FMUBlock, refresh: bool) -> None:
         ins, outs = self._pull(ex, b)
@@ -223,10 +282,17 @@ class CompiledLoop:
         """
         plan = self.plan
         n_ex, n_rec, n_adv = self._n
-        status = self._fn(
-            self._ex, n_ex, self._rec, n_rec, self._adv, n_adv, plan.t0, plan.h, k0, k1, plan.n,
-            ctypes.byref(self.fail_k), ctypes.byref(self._fail_op),
-        )  # fmt: skip
+        where = (ctypes.byref(self.fail_k), ctypes.byref(self._fail_op))
+        if self._pool:
+            status = self._fn.dmeda_cloop_run_parallel(
+                self._pool, self._ex, n_ex, self._rec, n_rec, plan.t0, plan.h, k0, k1, plan.n,
+                *where, ctypes.byref(self._failed),
+            )  # fmt: skip
+            self.failed_blocks = int(self._failed.value)
+        else:
+            status = self._fn.dmeda_cloop_run(
+                self._ex, n_ex, self._rec, n_rec, self._adv, n_adv, plan.t0, plan.h, k0, k1, plan.n, *where
+            )
         done = k1 if not status else int(self.fail_k.value)
         for b in self.fmus:
             b.adapter.record_time(plan.t0 + done * plan.h)
@@ -244,7 +310,12 @@ class CompiledLoop:
 
 
 def compiled_loop(
-    plan: RunPlan, recs: list[Any], seq: list[Any], reads: list[bool], gauss_seidel: bool = False
+    plan: RunPlan,
+    recs: list[Any],
+    seq: list[Any],
+    reads: list[bool],
+    gauss_seidel: bool = False,
+    threads: int = 1,
 ) -> tuple[CompiledLoop | None, str]:
     """A :class:`CompiledLoop` for *plan*, or None and the reason the Python loop runs.
 
@@ -260,6 +331,8 @@ def compiled_loop(
         Per block of *seq*: read the outputs after ``doStep``.
     gauss_seidel : bool
         Gauss–Seidel: each block's inputs copied and set just before its step.
+    threads : int
+        Threads stepping the FMUs (Jacobi; see :class:`CompiledLoop`).
 
     Returns
     -------
@@ -269,4 +342,4 @@ def compiled_loop(
     reason = why_not(plan)
     if reason is not None:
         return None, reason
-    return CompiledLoop(plan, recs, seq, reads, gauss_seidel), "compiled"
+    return CompiledLoop(plan, recs, seq, reads, gauss_seidel, threads), "compiled"

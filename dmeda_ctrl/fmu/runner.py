@@ -180,16 +180,22 @@ def _loop_zoh(
     pre = [_pre_advance(plan, b, gs) for b in seq]
     rec_pairs = [(view, arr) for _, view, arr in recs]
     stepper = _stepper(plan, seq, pre, advance, gs)
-    try:  # the pool is shut down whatever raises from here on
-        loop, why = compiled_loop(plan, recs, seq, [gs or b.name not in ft for b in seq], gs)
+    loop = None
+    try:  # the pools are shut down whatever raises from here on
+        loop, why = compiled_loop(plan, recs, seq, [gs or b.name not in ft for b in seq], gs, plan.threads)
         plan.loop_kind = "compiled" if loop is not None else f"python ({why})"
         python = (exchange, rec_pairs, pre, advance)
         if loop is not None:
+            if stepper is not None:  # the compiled loop has threads of its own
+                stepper.close()
+                stepper = None
             return _loop_compiled(plan, loop, recs, wall, python, on_rows)
         return _loop_python(plan, recs, wall, python, on_rows, stepper, gs)
     finally:
         if stepper is not None:
             stepper.close()
+        if loop is not None:
+            loop.close()
 
 
 def _loop_python(
@@ -276,6 +282,17 @@ def _rest(pre: list[Any], advance: list[Any], i: int) -> Callable[[int, float, f
     return rest
 
 
+def _after_threads(failed: int) -> Callable[[int, float, float], None]:
+    """After an FMU stopped in a step of the compiled threads, which advanced every block: nothing
+    is left to advance, and a second block that stopped too ends the step where it began."""
+
+    def rest(k: int, t: float, h: float) -> None:
+        if failed > 1:
+            raise FMUStop("several blocks stopped in one step", "terminate", t, "")
+
+    return rest
+
+
 def _loop_compiled(
     plan: RunPlan,
     loop: CompiledLoop,
@@ -301,7 +318,10 @@ def _loop_compiled(
             check(0)
     except FMUStop as stop:
         k = int(loop.fail_k.value)
-        last = _finish_step(plan, exchange, rec_pairs, _rest(pre, advance, loop.fail_block), k, stop)
+        rest = (
+            _rest(pre, advance, loop.fail_block) if loop.threads == 1 else _after_threads(loop.failed_blocks)
+        )
+        last = _finish_step(plan, exchange, rec_pairs, rest, k, stop)
         check(last)
         return last, _stop(stop), time.perf_counter() - started
     return n, None, time.perf_counter() - started

@@ -53,10 +53,13 @@ there (a singular Jacobian, non-finite values, no convergence) stops the run wit
 :class:`~dmeda_ctrl.errors.AlgebraicLoopError` (CLI exit 1) naming the loop, its tearing
 variables, the time and the residual; a loop through Integer/Boolean signals is refused
 before the run. ``meta["algebraic_loops"]`` counts the solves, iterations and evaluations.
-Parallel stepping (``threads > 1``, :mod:`.parallel`): the ``doStep`` calls of a step run
-on a thread pool (Jacobi: all of them; Gauss–Seidel: waves that keep the sequence's reads).
-Systems with an algebraic loop or ``threads > 1`` run the Python loop: the compiled loop of
-:mod:`.cloop` does neither (``meta["loop"]`` says so).
+Parallel stepping (``threads > 1``): the ``doStep`` calls of a step run on several threads
+(Jacobi: all of them; Gauss–Seidel: waves that keep the sequence's reads, :mod:`.parallel`).
+An all-FMI-2-CS Jacobi system steps them on the compiled loop's own worker threads
+(:mod:`.cloop`: a hand-over costs some microseconds, so FMUs of a few microseconds a step
+gain); Gauss–Seidel waves and systems with ME FMUs or native blocks use a Python thread pool
+(some 40 microseconds a hand-over on a virtual machine). Systems with an algebraic loop run
+the Python loop, which the compiled one does not do (``meta["loop"]`` says which ran).
 """
 
 from __future__ import annotations

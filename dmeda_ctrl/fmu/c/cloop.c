@@ -56,3 +56,235 @@ __attribute__((visibility("default"))) int dmeda_cloop_run(
     }
     return 0;
 }
+
+/* Parallel stepping (threads > 1, Jacobi): the advance ops of a step dealt to a pool of worker
+ * threads that outlive the chunks of one run.  The blocks' op ranges are contiguous (a block's
+ * doStep and its reads); a thread runs whole blocks, the caller's thread the first chunk.  Each
+ * block's calls are exactly those of the serial loop, in the same order, so the same numbers.
+ *
+ * A step is handed over by storing its generation in the worker's word (release), and its end
+ * by the worker storing the same generation in its done word: both sides spin for up to
+ * SPIN_NS on these words, then sleep on the worker's condition variable.  Under a hypervisor a
+ * sleeping thread is woken by an interrupt between CPUs (tens of microseconds), which is what
+ * the spinning avoids while steps follow each other; between chunks (the caller's checks in
+ * Python) and after a run the workers sleep, so they take no CPU from anyone.
+ *
+ * A failing call (status > 1) ends that block's ops; the thread goes on with its next block, as
+ * the Python stepper does.  After the step, the failure first in sequence order is returned,
+ * with the number of blocks that failed in the step. */
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdlib.h>
+#include <time.h>
+
+#define SPIN_NS 200000L /* 0.2 ms */
+#define CACHE_LINE 128
+
+typedef struct {
+    _Alignas(CACHE_LINE) atomic_long go; /* generation to run; -1: end */
+    _Alignas(CACHE_LINE) atomic_long done;
+    atomic_int sleeping; /* the worker sleeps (or is about to) on cv */
+    atomic_int waiter;   /* the caller sleeps waiting for done */
+    pthread_mutex_t mu;
+    pthread_cond_t cv;      /* the worker waits here for go */
+    pthread_cond_t done_cv; /* the caller waits here for done */
+    pthread_t thread;
+    struct cloop_pool *pool;
+    int b0, b1;       /* its blocks */
+    int failed;       /* blocks that failed in the step */
+    int fail_op, status; /* its first failure (op index into adv) */
+} cloop_worker;
+
+typedef struct cloop_pool {
+    const op_t *adv;
+    const int *block_start; /* n_blocks + 1 op offsets */
+    int n_workers;
+    double t, h; /* the step being run (written before go is stored) */
+    cloop_worker *w;
+    int b1_main; /* the caller's blocks: 0 .. b1_main - 1 */
+} cloop_pool;
+
+static long cl_now_ns(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (long)ts.tv_sec * 1000000000L + ts.tv_nsec;
+}
+
+static inline void cl_relax(void) {
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#elif defined(__aarch64__)
+    __asm__ __volatile__("yield");
+#endif
+}
+
+/* run blocks b0 .. b1-1 of the step: the count of those that failed, the first's op and status */
+static int cl_blocks(const cloop_pool *p, int b0, int b1, int *fail_op, int *status) {
+    int failed = 0;
+    for (int b = b0; b < b1; ++b) {
+        for (int i = p->block_start[b]; i < p->block_start[b + 1]; ++i) {
+            const op_t *o = &p->adv[i];
+            int s;
+            if (o->kind == OP_COPY) { memcpy(o->a, o->b, o->n); continue; }
+            if (o->kind == OP_STEP) s = ((step_f)o->fn)(o->c, p->t, p->h, 1);
+            else s = ((xfer_f)o->fn)(o->c, (const unsigned int *)o->a, o->n, o->b);
+            if (s > 1) {
+                if (!failed) { *fail_op = i; *status = s; }
+                ++failed;
+                break; /* the rest of this block's ops: not after a failed call */
+            }
+        }
+    }
+    return failed;
+}
+
+static void *cl_worker_main(void *arg) {
+    cloop_worker *w = (cloop_worker *)arg;
+    long seen = 0;
+    for (;;) {
+        long g = atomic_load_explicit(&w->go, memory_order_acquire);
+        if (g == seen) {
+            long until = cl_now_ns() + SPIN_NS;
+            int spins = 0;
+            while ((g = atomic_load_explicit(&w->go, memory_order_acquire)) == seen) {
+                cl_relax();
+                if (++spins % 256 == 0 && cl_now_ns() > until) break;
+            }
+            if (g == seen) {
+                pthread_mutex_lock(&w->mu);
+                atomic_store(&w->sleeping, 1);
+                while ((g = atomic_load_explicit(&w->go, memory_order_acquire)) == seen)
+                    pthread_cond_wait(&w->cv, &w->mu);
+                atomic_store(&w->sleeping, 0);
+                pthread_mutex_unlock(&w->mu);
+            }
+        }
+        if (g < 0) return NULL;
+        seen = g;
+        w->failed = cl_blocks(w->pool, w->b0, w->b1, &w->fail_op, &w->status);
+        atomic_store(&w->done, g); /* sequentially consistent: not reordered with the load of waiter */
+        if (atomic_load(&w->waiter)) {
+            pthread_mutex_lock(&w->mu);
+            pthread_cond_broadcast(&w->done_cv);
+            pthread_mutex_unlock(&w->mu);
+        }
+    }
+}
+
+static void cl_wake(cloop_worker *w, long g) {
+    atomic_store(&w->go, g); /* sequentially consistent: not reordered with the load of sleeping */
+    if (atomic_load(&w->sleeping)) {
+        pthread_mutex_lock(&w->mu);
+        pthread_cond_signal(&w->cv);
+        pthread_mutex_unlock(&w->mu);
+    }
+}
+
+static void cl_wait(cloop_worker *w, long g) {
+    long until = cl_now_ns() + SPIN_NS;
+    int spins = 0;
+    while (atomic_load_explicit(&w->done, memory_order_acquire) != g) {
+        cl_relax();
+        if (++spins % 256 == 0 && cl_now_ns() > until) {
+            pthread_mutex_lock(&w->mu);
+            atomic_store(&w->waiter, 1);
+            while (atomic_load_explicit(&w->done, memory_order_acquire) != g)
+                pthread_cond_wait(&w->done_cv, &w->mu);
+            atomic_store(&w->waiter, 0);
+            pthread_mutex_unlock(&w->mu);
+            return;
+        }
+    }
+}
+
+/* A pool of n_chunks - 1 worker threads; chunk j runs blocks chunk_start[j] .. chunk_start[j+1]-1
+ * (chunk 0: the caller's).  NULL if a thread cannot be started (none is left running). */
+__attribute__((visibility("default"))) cloop_pool *dmeda_cloop_pool_new(
+    const op_t *adv, const int *block_start, const int *chunk_start, int n_chunks)
+{
+    cloop_pool *p = calloc(1, sizeof(cloop_pool));
+    if (!p) return NULL;
+    p->adv = adv;
+    p->block_start = block_start;
+    p->b1_main = chunk_start[1];
+    p->n_workers = n_chunks - 1;
+    p->w = aligned_alloc(CACHE_LINE, sizeof(cloop_worker) * (size_t)(p->n_workers > 0 ? p->n_workers : 1));
+    if (!p->w) { free(p); return NULL; }
+    memset(p->w, 0, sizeof(cloop_worker) * (size_t)(p->n_workers > 0 ? p->n_workers : 1));
+    int started = 0;
+    for (int j = 0; j < p->n_workers; ++j) {
+        cloop_worker *w = &p->w[j];
+        w->pool = p;
+        w->b0 = chunk_start[j + 1];
+        w->b1 = chunk_start[j + 2];
+        pthread_mutex_init(&w->mu, NULL);
+        pthread_cond_init(&w->cv, NULL);
+        pthread_cond_init(&w->done_cv, NULL);
+        if (pthread_create(&w->thread, NULL, cl_worker_main, w) != 0) break;
+        ++started;
+    }
+    if (started < p->n_workers) {
+        for (int j = 0; j < started; ++j) cl_wake(&p->w[j], -1);
+        for (int j = 0; j < started; ++j) pthread_join(p->w[j].thread, NULL);
+        free(p->w);
+        free(p);
+        return NULL;
+    }
+    return p;
+}
+
+__attribute__((visibility("default"))) void dmeda_cloop_pool_free(cloop_pool *p) {
+    if (!p) return;
+    for (int j = 0; j < p->n_workers; ++j) cl_wake(&p->w[j], -1);
+    for (int j = 0; j < p->n_workers; ++j) {
+        pthread_join(p->w[j].thread, NULL);
+        pthread_mutex_destroy(&p->w[j].mu);
+        pthread_cond_destroy(&p->w[j].cv);
+        pthread_cond_destroy(&p->w[j].done_cv);
+    }
+    free(p->w);
+    free(p);
+}
+
+/* As dmeda_cloop_run, the advance ops run by the pool (Jacobi); *n_failed: the blocks that
+ * failed in the failing step (the returned failure is the first of them in sequence order). */
+__attribute__((visibility("default"))) int dmeda_cloop_run_parallel(
+    cloop_pool *p, const op_t *ex, int n_ex, const op_t *rec, int n_rec, double t0, double h,
+    long k0, long k1, long n_final, long *fail_k, int *fail_op, int *n_failed)
+{
+    static atomic_long generation = 0; /* one count for every pool: a step's number, never reused */
+    for (long k = k0; k <= k1; ++k) {
+        if (k == k1 && k1 != n_final) break;
+        double t = t0 + (double)k * h;
+        for (int i = 0; i < n_ex; ++i) {
+            const op_t *o = &ex[i];
+            if (o->kind == OP_COPY) {
+                memcpy(o->a, o->b, o->n);
+            } else {
+                int s = ((xfer_f)o->fn)(o->c, (const unsigned int *)o->a, o->n, o->b);
+                if (s > 1) { *fail_k = k; *fail_op = i; *n_failed = 1; return s; }
+            }
+        }
+        for (int i = 0; i < n_rec; ++i) {
+            const op_t *o = &rec[i];
+            memcpy((char *)o->a + (size_t)k * o->n, o->b, o->n);
+        }
+        if (k == n_final) break;
+        p->t = t;
+        p->h = h;
+        long g = atomic_fetch_add(&generation, 1) + 1;
+        for (int j = 0; j < p->n_workers; ++j) cl_wake(&p->w[j], g);
+        int op = -1, status = 0;
+        int failed = cl_blocks(p, 0, p->b1_main, &op, &status);
+        for (int j = 0; j < p->n_workers; ++j) {
+            cloop_worker *w = &p->w[j];
+            cl_wait(w, g);
+            if (w->failed) {
+                if (!failed || w->fail_op < op) { op = w->fail_op; status = w->status; }
+                failed += w->failed;
+            }
+        }
+        if (failed) { *fail_k = k; *fail_op = n_ex + n_rec + op; *n_failed = failed; return status; }
+    }
+    return 0;
+}
