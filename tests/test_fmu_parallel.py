@@ -71,11 +71,8 @@ def test_threads_give_bitwise_the_numbers_of_one_thread(order, widest):
     one = _runs(order, 1)
     assert one.meta["threads"] == 1 and _runs(order, 2).meta["threads"] == 2
     assert _runs(order, 8).meta["threads"] == widest
-    # Jacobi: the compiled loop's worker threads; Gauss-Seidel waves: Python threads
-    said = (
-        "compiled" if order == "jacobi" else "python (2 threads step the Gauss-Seidel waves (Python threads))"
-    )
-    assert _runs(order, 2).meta["loop"] == said
+    # Jacobi and the Gauss-Seidel waves: the compiled loop's worker threads
+    assert _runs(order, 2).meta["loop"] == "compiled"
     for threads in (2, 8):
         other = _runs(order, threads)
         assert other.outputs.keys() == one.outputs.keys()
@@ -145,6 +142,42 @@ def test_two_fmus_stopping_in_one_step_of_the_compiled_threads_end_it_where_it_b
         res = system.run(10.0, 0.5)
     assert (res.stopped["kind"], float(res.time[-1]), res.meta["threads"]) == ("terminate", 9.0, 2)
     assert ends[2, 1] == ends[2, 2] == ("terminate", 8.5)
+
+
+def _stair_waves(stairs: int, threads: int, compiled: bool, monkeypatch):
+    """Gauss–Seidel s0, s1, o0, o1 (o1 reads o0): two Stairs s0, s1 (waves {s0, s1, o0}, {o1}),
+    or a Stair s0 and an oscillator s1 driving o0 (waves {s0, s1}, {o0}, {o1})."""
+    monkeypatch.setenv("DMEDA_FMU_COMPILED_LOOP", "1" if compiled else "0")
+    stair = cache.reference_fmu("Stair", 2)
+    blocks = [FMUBlock("s0", stair), FMUBlock("s1", stair if stairs == 2 else oscillator_fmu())]
+    blocks += [FMUBlock("o0", oscillator_fmu()), FMUBlock("o1", oscillator_fmu())]
+    conns = [("o0.y", "o1.u")] + ([("s1.y", "o0.u")] if stairs == 1 else [])
+    sources = {t.split(".")[0]: {f.split(".")[0]} for f, t in conns}
+    assert waves(["s0", "s1", "o0", "o1"], sources, True) == (
+        [[0, 1, 2], [3]] if stairs == 2 else [[0, 1], [2], [3]]
+    )
+    options = SystemOptions(order="gauss-seidel", threads=threads)
+    with System(blocks, conns, options=options) as system:
+        return system.run(10.0, 0.5)
+
+
+@pytest.mark.parametrize("stairs", [1, 2])
+def test_an_fmu_stopping_in_a_gauss_seidel_wave_of_the_compiled_threads(stairs, monkeypatch):
+    """A Stair requests termination at t = 9 s in the first wave on two compiled threads: the
+    later waves (o1, and o0 when it reads s1) still complete the step, and the run ends at 9 s with bitwise
+    the values of one thread and of the Python threads. Two Stairs stopping in the wave end the
+    run at the step's start (8.5 s), as one thread does."""
+    one = _stair_waves(stairs, 1, True, monkeypatch)
+    two = _stair_waves(stairs, 2, True, monkeypatch)
+    python = _stair_waves(stairs, 2, False, monkeypatch)
+    assert (two.meta["loop"], two.meta["threads"]) == ("compiled", 2)
+    assert python.meta["loop"].startswith("python") and python.meta["threads"] == 2
+    assert one.stopped["kind"] == "terminate" and float(one.time[-1]) == (9.0 if stairs == 1 else 8.5)
+    for other in (two, python):
+        assert other.stopped == one.stopped and np.array_equal(other.time, one.time)
+        for key, values in one.outputs.items():
+            assert np.array_equal(other.outputs[key], values), key
+    assert one.outputs["o1.y"][-1] != one.outputs["o1.y"][-2]  # o1 advanced in the last step
 
 
 def test_threads_the_compiled_loop_cannot_start_are_an_error_naming_them(monkeypatch):

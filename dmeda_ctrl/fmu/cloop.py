@@ -3,23 +3,27 @@
 Where every block is an FMI 2 Co-Simulation FMU exchanging Real/Integer values, a step of
 :mod:`.runner`'s zero-order-hold loop is a fixed program — connection copies,
 ``fmi2Set/GetReal`` (``Integer``) on the prepared buffers, the record copies, ``fmi2DoStep``
-and the reads after it (Gauss–Seidel: each FMU's input copies and sets just before its step). :class:`CompiledLoop` hands that program (the FMUs' own C function pointers and the
+and the reads after it (Gauss–Seidel: each FMU's input copies and sets just before its step).
+:class:`CompiledLoop` hands that program (the FMUs' own C function pointers and the
 NumPy/ctypes arrays' addresses) to a small C loop (``c/cloop.c``, compiled with the C compiler
 of :func:`~dmeda_ctrl.fmu.build.find_compiler` once and kept in the user cache,
-:mod:`.helper_cache`), which runs a chunk of
-steps without returning to Python: the same calls in the same order, so the same numbers.
-A failing call returns to Python, which raises what the Python loop raises. Without a C
-compiler (or with ``DMEDA_FMU_COMPILED_LOOP=0``) the runner keeps its Python loop.
+:mod:`.helper_cache`), which runs a chunk of steps without returning to Python: the same calls
+in the same order, so the same numbers. A failing call returns to Python, which raises what the
+Python loop raises. Without a C compiler (or with ``DMEDA_FMU_COMPILED_LOOP=0``) the runner
+keeps its Python loop.
 
-With ``threads > 1`` under Jacobi, the FMUs' advances of a step (``doStep`` and the reads
-after it) are dealt, block by block in contiguous chunks, to worker threads of the C loop that
-live as long as the run; the caller's thread runs the first chunk. A step is handed over
-through a word per worker that both sides spin on (then sleep on a condition variable: between
-chunks and after the run the workers take no CPU), so a step costs some microseconds more
-than on one thread, not the tens of microseconds of waking a Python thread. Each block's calls
-are those of one thread, in the same order: the same numbers. A call that fails ends its
-block's step, the other blocks complete theirs, and the first failure in sequence order is
-raised (two blocks stopping in one step end the run at the step's start, as one thread does).
+With ``threads > 1`` the FMUs' advances of a step (``doStep`` and the reads after it) run on
+worker threads of the C loop that live as long as the run, in *phases*: under Jacobi one phase
+of every FMU, under Gauss–Seidel the sequence's waves (:func:`~dmeda_ctrl.fmu.parallel.waves`),
+whose input copies and sets run first, on the caller's thread, in sequence order. A phase's
+FMUs are dealt in contiguous chunks, the caller's thread running the first. A phase is handed
+over through a word per worker that both sides spin on (then sleep on a condition variable:
+between chunks and after the run the workers take no CPU), so it costs some microseconds, not
+the tens of microseconds of waking a Python thread. Each block's calls are those of one
+thread, in the same order: the same numbers. A call that fails ends its block's step, the
+other blocks of the phase complete theirs, the later phases do not run, and the first failure
+in sequence order is raised (two blocks stopping in one phase end the run at the step's start,
+as one thread does).
 """
 
 from __future__ import annotations
@@ -69,7 +73,7 @@ def _library() -> Any:
     par = lib.dmeda_cloop_run_parallel
     par.argtypes = [ctypes.c_void_p, p_op, ctypes.c_int, p_op, ctypes.c_int, *steps, p_int]
     par.restype = ctypes.c_int
-    lib.dmeda_cloop_pool_new.argtypes = [p_op, p_int, p_int, ctypes.c_int]
+    lib.dmeda_cloop_pool_new.argtypes = [p_op, p_int, p_int, p_int, ctypes.c_int, ctypes.c_int]
     lib.dmeda_cloop_pool_new.restype = ctypes.c_void_p
     lib.dmeda_cloop_pool_free.argtypes = [ctypes.c_void_p]
     lib.dmeda_cloop_pool_free.restype = None
@@ -106,8 +110,6 @@ def why_not(plan: RunPlan) -> str | None:
         return f"coupling {opts.coupling} runs in Python"
     if plan.loops:
         return "an algebraic loop is solved by Newton iteration in Python"
-    if plan.threads > 1 and opts.order == "gauss-seidel":
-        return f"{plan.threads} threads step the Gauss-Seidel waves (Python threads)"
     last = plan.t0 + plan.n * plan.h
     if plan.grid.size != plan.n + 1 or float(plan.grid[-1]) != last:
         return "the communication points are not t0 + k h (a shortened last step)"
@@ -127,7 +129,7 @@ def why_not(plan: RunPlan) -> str | None:
 
 
 class CompiledLoop:
-    """The prepared program of a plan's Jacobi steps (see the module docstring).
+    """The prepared program of a plan's communication steps (see the module docstring).
 
     Parameters
     ----------
@@ -142,16 +144,24 @@ class CompiledLoop:
     gauss_seidel : bool
         Copy and set each block's inputs just before its step (the latest values).
     threads : int
-        Jacobi: the advances of a step on this many threads (compiled worker threads; the
+        The advances of a step on this many threads (compiled worker threads; each phase's
         blocks dealt in contiguous chunks of nearly equal size, the first to the caller's
-        thread), at most one a block.  Gauss-Seidel: 1.
+        thread), at most the blocks of the widest phase.
+    phases : list of list of int, optional
+        The phases of a step on threads, indices into *seq* (Gauss–Seidel: the waves of
+        :func:`~dmeda_ctrl.fmu.parallel.waves`).  Default: Jacobi one phase of every block,
+        Gauss–Seidel a phase a block (no two blocks at once).
 
     Attributes
     ----------
     threads : int
         Threads stepping the FMUs.
+    phases : list of list of int
+        The phases of a step.
+    fail_block : int
+        After a failed step: the index into *seq* of the block whose step failed.
     failed_blocks : int
-        After a failed step of several threads: how many blocks failed in it.
+        After a failed step of several threads: how many blocks failed in its phase.
     """
 
     def __init__(
@@ -162,6 +172,7 @@ class CompiledLoop:
         reads: list[bool],
         gauss_seidel: bool = False,
         threads: int = 1,
+        phases: list[list[int]] | None = None,
     ) -> None:
         self.plan = plan
         self.fmus: list[FMUBlock] = [b for b in plan.blocks if isinstance(b, FMUBlock)]
@@ -169,8 +180,31 @@ class CompiledLoop:
         if len(self.fmus) != len(plan.blocks):
             raise FMUError("the compiled loop runs FMU blocks only")  # why_not refuses before
         self._fn = _library()
-        ex: list[tuple[Any, ...]] = []
         self._fail: list[tuple[str, Any]] = []  # per op: what to raise on a failed status
+        ex, rec = self._exchanges(by_name), self._records(recs)
+        n = len(seq)
+        default = [[i] for i in range(n)] if gauss_seidel else [list(range(n))]
+        self.phases = [list(w) for w in phases] if phases else default
+        self._gs, self._seq, self._reads = gauss_seidel, [by_name[b.name] for b in seq], reads
+        adv: list[tuple[Any, ...]] = []
+        self.threads, self._pool = 1, None
+        parallel = threads > 1 and max(len(w) for w in self.phases) > 1
+        bounds = self._phased(adv) if parallel else None
+        if bounds is None:
+            self._serial(adv)
+        self._keep = [ex, rec, adv]
+        self._ex, self._rec, self._adv = (self._ops(x) for x in (ex, rec, adv))
+        self._n = (len(ex), len(rec), len(adv))
+        self.fail_k, self.fail_block = ctypes.c_long(-1), -1
+        self._fail_op, self._failed = ctypes.c_int(-1), ctypes.c_int(0)
+        self.failed_blocks = 0
+        if bounds is not None:
+            self._start_pool(*bounds, threads)
+
+    def _exchanges(self, by_name: dict[str, FMUBlock]) -> list[tuple[Any, ...]]:
+        """The exchange ops at a communication point (as :meth:`RunPlan.exchange_calls`)."""
+        plan = self.plan
+        ex: list[tuple[Any, ...]] = []
         for _ in range(plan.passes):
             for b in plan.ft_blocks:
                 self._exchange(ex, by_name[b.name], refresh=True)
@@ -179,45 +213,77 @@ class CompiledLoop:
         for b in plan.other:
             if plan.copies[b.name]:
                 self._exchange(ex, by_name[b.name], refresh=False)
+        return ex
+
+    def _records(self, recs: list[Any]) -> list[tuple[Any, ...]]:
+        """The record ops: each live view copied into its row of the record array."""
         rec = []
         for _, view, arr in recs:
             if not (arr.flags.c_contiguous and view.flags.c_contiguous and arr.dtype == view.dtype):
                 raise FMUError("record arrays must be contiguous")  # not reached: plan.records
             rec.append((_RECORD, 0, 0, arr.ctypes.data, view.ctypes.data, view.nbytes))
             self._fail.append(("record", None))
-        adv: list[tuple[Any, ...]] = []
-        starts = []  # each block's first advance op
-        for i, (blk, read) in enumerate(zip(seq, reads)):
-            starts.append(len(adv))
-            fb = by_name[blk.name]
-            if gauss_seidel and plan.copies[fb.name]:
-                self._pull(adv, fb)
-            fmu = fb.adapter
-            adv.append((_STEP, _addr(fmu._do_step), fmu._c, 0, 0, 0))
-            self._fail.append(("step", (i, fb)))
-            if read:
-                for buf in fb.exchange_buffers()[1]:
-                    self._xfer(adv, fb, buf, get=True)
-        self._keep = [ex, rec, adv]
-        self._ex, self._rec, self._adv = (self._ops(x) for x in (ex, rec, adv))
-        self._n = (len(ex), len(rec), len(adv))
-        self.fail_k, self.fail_block = ctypes.c_long(-1), -1
-        self._fail_op, self._failed = ctypes.c_int(-1), ctypes.c_int(0)
-        self.failed_blocks = 0
-        self.threads, self._pool = 1, None
-        if threads > 1 and not gauss_seidel and len(seq) > 1:
-            self._start_pool([*starts, len(adv)], threads)
+        return rec
 
-    def _start_pool(self, block_start: list[int], threads: int) -> None:
-        """The compiled worker threads of *threads* contiguous chunks of blocks."""
-        chunks = np.array_split(np.arange(len(block_start) - 1), min(threads, len(block_start) - 1))
-        first = [int(c[0]) for c in chunks] + [len(block_start) - 1]
-        self._bounds = ((ctypes.c_int * len(block_start))(*block_start), (ctypes.c_int * len(first))(*first))
-        pool = self._fn.dmeda_cloop_pool_new(self._adv, *self._bounds, len(chunks))
+    def _block(self, adv: list[tuple[Any, ...]], i: int) -> None:
+        """The advance ops of the *i*-th block of the sequence: ``doStep``, then its reads."""
+        fb = self._seq[i]
+        fmu = fb.adapter
+        adv.append((_STEP, _addr(fmu._do_step), fmu._c, 0, 0, 0))
+        self._fail.append(("step", (i, fb)))
+        if self._reads[i]:
+            for buf in fb.exchange_buffers()[1]:
+                self._xfer(adv, fb, buf, get=True)
+
+    def _pulls(self, adv: list[tuple[Any, ...]], i: int) -> None:
+        """Gauss–Seidel: the copies into the *i*-th block's inputs and their set calls."""
+        fb = self._seq[i]
+        if self._gs and self.plan.copies[fb.name]:
+            self._pull(adv, fb)
+
+    def _serial(self, adv: list[tuple[Any, ...]]) -> None:
+        """One thread: each block's pulls, step and reads, in sequence order."""
+        for i in range(len(self._seq)):
+            self._pulls(adv, i)
+            self._block(adv, i)
+
+    def _phased(self, adv: list[tuple[Any, ...]]) -> tuple[list[int], list[int], list[list[int]]]:
+        """Threads: phase after phase (the waves), its pulls in sequence order, then its blocks.
+
+        Returns each block's first op (and the end), each phase's pull range, and each phase's
+        blocks (indices into the op layout, which is phase-major).
+        """
+        block_start: list[int] = []
+        pulls: list[int] = []
+        blocks: list[list[int]] = []
+        for wave in self.phases:
+            pulls.append(len(adv))
+            for i in wave:
+                self._pulls(adv, i)
+            pulls.append(len(adv))
+            blocks.append(list(range(len(block_start), len(block_start) + len(wave))))
+            for i in wave:
+                block_start.append(len(adv))
+                self._block(adv, i)
+        block_start.append(len(adv))
+        return block_start, pulls, blocks
+
+    def _start_pool(
+        self, block_start: list[int], pulls: list[int], blocks: list[list[int]], threads: int
+    ) -> None:
+        """The compiled worker threads: each phase's blocks in *threads* contiguous chunks (at most
+        the widest phase's blocks; a chunk of a narrower phase may be empty)."""
+        n = min(threads, max(len(b) for b in blocks))
+        first: list[int] = []
+        for b in blocks:
+            sizes = [len(c) for c in np.array_split(np.arange(len(b)), n)]
+            first += [b[0] + int(x) for x in np.concatenate([[0], np.cumsum(sizes)])]
+        ints = ctypes.c_int
+        self._bounds = tuple((ints * len(x))(*x) for x in (block_start, pulls, first))
+        pool = self._fn.dmeda_cloop_pool_new(self._adv, *self._bounds, len(blocks), n)
         if not pool:
-            n = len(chunks) - 1
-            raise FMUError(f"cannot start {n} worker thread{'s' * (n != 1)} to step the FMUs")
-        self._pool, self.threads = pool, len(chunks)
+            raise FMUError(f"cannot start {n - 1} worker thread{'s' * (n != 2)} to step the FMUs")
+        self._pool, self.threads = pool, n
 
     def close(self) -> None:
         """End the worker threads (idempotent; a loop without them has nothing to end)."""
@@ -316,6 +382,7 @@ def compiled_loop(
     reads: list[bool],
     gauss_seidel: bool = False,
     threads: int = 1,
+    phases: list[list[int]] | None = None,
 ) -> tuple[CompiledLoop | None, str]:
     """A :class:`CompiledLoop` for *plan*, or None and the reason the Python loop runs.
 
@@ -332,7 +399,9 @@ def compiled_loop(
     gauss_seidel : bool
         Gauss–Seidel: each block's inputs copied and set just before its step.
     threads : int
-        Threads stepping the FMUs (Jacobi; see :class:`CompiledLoop`).
+        Threads stepping the FMUs (see :class:`CompiledLoop`).
+    phases : list of list of int, optional
+        The phases of a step on threads (see :class:`CompiledLoop`).
 
     Returns
     -------
@@ -342,4 +411,4 @@ def compiled_loop(
     reason = why_not(plan)
     if reason is not None:
         return None, reason
-    return CompiledLoop(plan, recs, seq, reads, gauss_seidel, threads), "compiled"
+    return CompiledLoop(plan, recs, seq, reads, gauss_seidel, threads, phases), "compiled"

@@ -1,7 +1,7 @@
 """Parallel stepping: the advances of one communication step on several Python threads.
 
-An all-FMI-2-CS Jacobi system steps on the compiled loop's own threads instead
-(:mod:`.cloop`); this pool serves Gauss–Seidel waves and systems with other blocks.
+An all-FMI-2-CS system steps on the compiled loop's own threads instead (:mod:`.cloop`, in
+the phases :func:`waves` gives); this pool serves systems with other blocks.
 
 Under Jacobi every block advances from the values exchanged at t_k, so all advances of a
 step are independent. Under Gauss–Seidel a block advances after pulling the latest outputs

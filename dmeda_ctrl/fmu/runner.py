@@ -182,7 +182,9 @@ def _loop_zoh(
     stepper = _stepper(plan, seq, pre, advance, gs)
     loop = None
     try:  # the pools are shut down whatever raises from here on
-        loop, why = compiled_loop(plan, recs, seq, [gs or b.name not in ft for b in seq], gs, plan.threads)
+        phases = stepper.waves if stepper is not None else None
+        reads = [gs or b.name not in ft for b in seq]
+        loop, why = compiled_loop(plan, recs, seq, reads, gs, plan.threads, phases)
         plan.loop_kind = "compiled" if loop is not None else f"python ({why})"
         python = (exchange, rec_pairs, pre, advance)
         if loop is not None:
@@ -282,13 +284,21 @@ def _rest(pre: list[Any], advance: list[Any], i: int) -> Callable[[int, float, f
     return rest
 
 
-def _after_threads(failed: int) -> Callable[[int, float, float], None]:
-    """After an FMU stopped in a step of the compiled threads, which advanced every block: nothing
-    is left to advance, and a second block that stopped too ends the step where it began."""
+def _after_phase(
+    pre: list[Any], advance: list[Any], phases: list[list[int]], i: int, failed: int
+) -> Callable[[int, float, float], None]:
+    """After the *i*-th block of the sequence stopped in a phase of the compiled threads, whose
+    other blocks completed their step: the later phases' blocks advance (each in sequence
+    order), unless a second block stopped in the phase, which ends the step where it began."""
+    at = next(f for f, phase in enumerate(phases) if i in phase)
+    later = [j for phase in phases[at + 1 :] for j in phase]
 
     def rest(k: int, t: float, h: float) -> None:
         if failed > 1:
             raise FMUStop("several blocks stopped in one step", "terminate", t, "")
+        for j in later:
+            pre[j](k, t)
+            advance[j](k, t, h)
 
     return rest
 
@@ -301,7 +311,7 @@ def _loop_compiled(
     python: tuple[Any, ...],
     on_rows: Callable[[int], None],
 ) -> tuple[int, dict[str, Any] | None, float]:
-    """The Jacobi loop in C, in chunks of :data:`_CHECK_EVERY` steps (checks, then *on_rows*, between them)."""
+    """The loop in C, in chunks of :data:`_CHECK_EVERY` steps (checks, then *on_rows*, between them)."""
     exchange, rec_pairs, pre, advance = python
     check = FiniteCheck(plan.grid, {key: arr for key, _, arr in recs if arr.dtype.kind == "f"})
     timeout = plan.system.options.timeout
@@ -318,9 +328,10 @@ def _loop_compiled(
             check(0)
     except FMUStop as stop:
         k = int(loop.fail_k.value)
-        rest = (
-            _rest(pre, advance, loop.fail_block) if loop.threads == 1 else _after_threads(loop.failed_blocks)
-        )
+        if loop.threads == 1:
+            rest = _rest(pre, advance, loop.fail_block)
+        else:
+            rest = _after_phase(pre, advance, loop.phases, loop.fail_block, loop.failed_blocks)
         last = _finish_step(plan, exchange, rec_pairs, rest, k, stop)
         check(last)
         return last, _stop(stop), time.perf_counter() - started

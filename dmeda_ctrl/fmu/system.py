@@ -55,10 +55,10 @@ variables, the time and the residual; a loop through Integer/Boolean signals is 
 before the run. ``meta["algebraic_loops"]`` counts the solves, iterations and evaluations.
 Parallel stepping (``threads > 1``): the ``doStep`` calls of a step run on several threads
 (Jacobi: all of them; Gauss–Seidel: waves that keep the sequence's reads, :mod:`.parallel`).
-An all-FMI-2-CS Jacobi system steps them on the compiled loop's own worker threads
-(:mod:`.cloop`: a hand-over costs some microseconds, so FMUs of a few microseconds a step
-gain); Gauss–Seidel waves and systems with ME FMUs or native blocks use a Python thread pool
-(some 40 microseconds a hand-over on a virtual machine). Systems with an algebraic loop run
+An all-FMI-2-CS system steps them on the compiled loop's own worker threads (:mod:`.cloop`:
+a hand-over costs some microseconds, so FMUs of a few microseconds a step gain); systems with
+ME FMUs or native blocks use a Python thread pool (some 40 microseconds a hand-over on a
+virtual machine). Systems with an algebraic loop run
 the Python loop, which the compiled one does not do (``meta["loop"]`` says which ran).
 """
 

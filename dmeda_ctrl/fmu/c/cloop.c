@@ -57,21 +57,26 @@ __attribute__((visibility("default"))) int dmeda_cloop_run(
     return 0;
 }
 
-/* Parallel stepping (threads > 1, Jacobi): the advance ops of a step dealt to a pool of worker
- * threads that outlive the chunks of one run.  The blocks' op ranges are contiguous (a block's
- * doStep and its reads); a thread runs whole blocks, the caller's thread the first chunk.  Each
- * block's calls are exactly those of the serial loop, in the same order, so the same numbers.
+/* Parallel stepping (threads > 1): the advance ops of a step dealt to a pool of worker threads
+ * that outlive the chunks of one run.  A step is a sequence of phases (Jacobi: one; Gauss-Seidel:
+ * its waves).  A phase first runs its pull ops (Gauss-Seidel: the copies and sets into its
+ * blocks, in sequence order) on the caller's thread, then its blocks, dealt in contiguous chunks:
+ * the caller's thread runs chunk 0, worker j chunk j + 1.  A block's op range is contiguous (its
+ * doStep and its reads).  Each block's calls are exactly those of the serial loop, in the same
+ * order, so the same numbers.
  *
- * A step is handed over by storing its generation in the worker's word (release), and its end
+ * A phase is handed over by storing its generation in the worker's word (release), and its end
  * by the worker storing the same generation in its done word: both sides spin for up to
  * SPIN_NS on these words, then sleep on the worker's condition variable.  Under a hypervisor a
  * sleeping thread is woken by an interrupt between CPUs (tens of microseconds), which is what
- * the spinning avoids while steps follow each other; between chunks (the caller's checks in
- * Python) and after a run the workers sleep, so they take no CPU from anyone.
+ * the spinning avoids while phases follow each other; between chunks (the caller's checks in
+ * Python) and after a run the workers sleep, so they take no CPU from anyone.  A worker with
+ * no block in a phase is not woken for it.
  *
  * A failing call (status > 1) ends that block's ops; the thread goes on with its next block, as
- * the Python stepper does.  After the step, the failure first in sequence order is returned,
- * with the number of blocks that failed in the step. */
+ * the Python stepper does.  After the phase, the failure first in sequence order is returned,
+ * with the number of blocks that failed in it, and the later phases of the step are not run.
+ * A failing pull ends the step at once. */
 #include <pthread.h>
 #include <stdatomic.h>
 #include <stdlib.h>
@@ -90,7 +95,7 @@ typedef struct {
     pthread_cond_t done_cv; /* the caller waits here for done */
     pthread_t thread;
     struct cloop_pool *pool;
-    int b0, b1;       /* its blocks */
+    int j;            /* its chunk: j + 1 */
     int failed;       /* blocks that failed in the step */
     int fail_op, status; /* its first failure (op index into adv) */
 } cloop_worker;
@@ -98,11 +103,18 @@ typedef struct {
 typedef struct cloop_pool {
     const op_t *adv;
     const int *block_start; /* n_blocks + 1 op offsets */
-    int n_workers;
-    double t, h; /* the step being run (written before go is stored) */
+    const int *pulls;       /* per phase: first and one-past-last pull op */
+    const int *chunk_start; /* per phase: n_workers + 2 block indices */
+    int n_phases, n_workers;
+    int phase;   /* the phase being run (written before go is stored) */
+    double t, h; /* the step being run (idem) */
     cloop_worker *w;
-    int b1_main; /* the caller's blocks: 0 .. b1_main - 1 */
 } cloop_pool;
+
+/* the first block of chunk c (0: the caller's) of the phase being run */
+static inline int cl_chunk(const cloop_pool *p, int c) {
+    return p->chunk_start[p->phase * (p->n_workers + 2) + c];
+}
 
 static long cl_now_ns(void) {
     struct timespec ts;
@@ -161,7 +173,8 @@ static void *cl_worker_main(void *arg) {
         }
         if (g < 0) return NULL;
         seen = g;
-        w->failed = cl_blocks(w->pool, w->b0, w->b1, &w->fail_op, &w->status);
+        w->failed = cl_blocks(w->pool, cl_chunk(w->pool, w->j + 1), cl_chunk(w->pool, w->j + 2),
+                              &w->fail_op, &w->status);
         atomic_store(&w->done, g); /* sequentially consistent: not reordered with the load of waiter */
         if (atomic_load(&w->waiter)) {
             pthread_mutex_lock(&w->mu);
@@ -197,16 +210,21 @@ static void cl_wait(cloop_worker *w, long g) {
     }
 }
 
-/* A pool of n_chunks - 1 worker threads; chunk j runs blocks chunk_start[j] .. chunk_start[j+1]-1
- * (chunk 0: the caller's).  NULL if a thread cannot be started (none is left running). */
+/* A pool of n_chunks - 1 worker threads for steps of n_phases phases: phase f runs the pull ops
+ * pulls[2f] .. pulls[2f+1]-1, then its chunk c the blocks chunk_start[f*(n_chunks+1) + c] ..
+ * chunk_start[f*(n_chunks+1) + c+1]-1 (chunk 0: the caller's).  NULL if a thread cannot be
+ * started (none is left running). */
 __attribute__((visibility("default"))) cloop_pool *dmeda_cloop_pool_new(
-    const op_t *adv, const int *block_start, const int *chunk_start, int n_chunks)
+    const op_t *adv, const int *block_start, const int *pulls, const int *chunk_start, int n_phases,
+    int n_chunks)
 {
     cloop_pool *p = calloc(1, sizeof(cloop_pool));
     if (!p) return NULL;
     p->adv = adv;
     p->block_start = block_start;
-    p->b1_main = chunk_start[1];
+    p->pulls = pulls;
+    p->chunk_start = chunk_start;
+    p->n_phases = n_phases;
     p->n_workers = n_chunks - 1;
     p->w = aligned_alloc(CACHE_LINE, sizeof(cloop_worker) * (size_t)(p->n_workers > 0 ? p->n_workers : 1));
     if (!p->w) { free(p); return NULL; }
@@ -215,8 +233,7 @@ __attribute__((visibility("default"))) cloop_pool *dmeda_cloop_pool_new(
     for (int j = 0; j < p->n_workers; ++j) {
         cloop_worker *w = &p->w[j];
         w->pool = p;
-        w->b0 = chunk_start[j + 1];
-        w->b1 = chunk_start[j + 2];
+        w->j = j;
         pthread_mutex_init(&w->mu, NULL);
         pthread_cond_init(&w->cv, NULL);
         pthread_cond_init(&w->done_cv, NULL);
@@ -246,13 +263,42 @@ __attribute__((visibility("default"))) void dmeda_cloop_pool_free(cloop_pool *p)
     free(p);
 }
 
-/* As dmeda_cloop_run, the advance ops run by the pool (Jacobi); *n_failed: the blocks that
- * failed in the failing step (the returned failure is the first of them in sequence order). */
+/* One phase of the step being run: its pulls, then its chunks.  0, or the failing status with
+ * *fail_op (into adv) and *n_failed. */
+static int cl_phase(cloop_pool *p, int f, int *fail_op, int *n_failed) {
+    static atomic_long generation = 0; /* one count for every pool: a phase's number, never reused */
+    for (int i = p->pulls[2 * f]; i < p->pulls[2 * f + 1]; ++i) {
+        const op_t *o = &p->adv[i];
+        if (o->kind == OP_COPY) { memcpy(o->a, o->b, o->n); continue; }
+        int s = ((xfer_f)o->fn)(o->c, (const unsigned int *)o->a, o->n, o->b);
+        if (s > 1) { *fail_op = i; *n_failed = 1; return s; }
+    }
+    p->phase = f;
+    long g = atomic_fetch_add(&generation, 1) + 1;
+    for (int j = 0; j < p->n_workers; ++j)
+        if (cl_chunk(p, j + 1) < cl_chunk(p, j + 2)) cl_wake(&p->w[j], g);
+    int op = -1, status = 0;
+    int failed = cl_blocks(p, cl_chunk(p, 0), cl_chunk(p, 1), &op, &status);
+    for (int j = 0; j < p->n_workers; ++j) {
+        cloop_worker *w = &p->w[j];
+        if (cl_chunk(p, j + 1) == cl_chunk(p, j + 2)) continue;
+        cl_wait(w, g);
+        if (w->failed) {
+            if (!failed || w->fail_op < op) { op = w->fail_op; status = w->status; }
+            failed += w->failed;
+        }
+    }
+    *fail_op = op;
+    *n_failed = failed;
+    return failed ? status : 0;
+}
+
+/* As dmeda_cloop_run, the advance ops run by the pool, phase after phase; *n_failed: the blocks
+ * that failed in the failing phase (the returned failure is the first of them in sequence order). */
 __attribute__((visibility("default"))) int dmeda_cloop_run_parallel(
     cloop_pool *p, const op_t *ex, int n_ex, const op_t *rec, int n_rec, double t0, double h,
     long k0, long k1, long n_final, long *fail_k, int *fail_op, int *n_failed)
 {
-    static atomic_long generation = 0; /* one count for every pool: a step's number, never reused */
     for (long k = k0; k <= k1; ++k) {
         if (k == k1 && k1 != n_final) break;
         double t = t0 + (double)k * h;
@@ -272,19 +318,11 @@ __attribute__((visibility("default"))) int dmeda_cloop_run_parallel(
         if (k == n_final) break;
         p->t = t;
         p->h = h;
-        long g = atomic_fetch_add(&generation, 1) + 1;
-        for (int j = 0; j < p->n_workers; ++j) cl_wake(&p->w[j], g);
-        int op = -1, status = 0;
-        int failed = cl_blocks(p, 0, p->b1_main, &op, &status);
-        for (int j = 0; j < p->n_workers; ++j) {
-            cloop_worker *w = &p->w[j];
-            cl_wait(w, g);
-            if (w->failed) {
-                if (!failed || w->fail_op < op) { op = w->fail_op; status = w->status; }
-                failed += w->failed;
-            }
+        for (int f = 0; f < p->n_phases; ++f) {
+            int op = -1;
+            int s = cl_phase(p, f, &op, n_failed);
+            if (s) { *fail_k = k; *fail_op = n_ex + n_rec + op; return s; }
         }
-        if (failed) { *fail_k = k; *fail_op = n_ex + n_rec + op; *n_failed = failed; return status; }
     }
     return 0;
 }
