@@ -41,17 +41,21 @@ def _in_terminal(args: list[str], timeout: float = 600) -> tuple[int, str]:
     chunks: list[bytes] = []
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        ready, _, _ = select.select([master], [], [], 1.0)
-        if ready:
-            try:
-                data = os.read(master, 65536)
-            except OSError:  # EIO: the child closed the terminal
+        # after the child's exit, read on until EIO (all read): a pty hands written bytes to
+        # the reading side a moment later, so a silent select does not mean nothing is left
+        exited = proc.poll() is not None
+        ready, _, _ = select.select([master], [], [], 5.0 if exited else 1.0)
+        if not ready:
+            if exited:
                 break
-            if not data:
-                break
-            chunks.append(data)
-        elif proc.poll() is not None:
+            continue
+        try:
+            data = os.read(master, 65536)
+        except OSError:  # EIO: the child closed the terminal and everything was read
             break
+        if not data:
+            break
+        chunks.append(data)
     else:
         proc.kill()
     os.close(master)
