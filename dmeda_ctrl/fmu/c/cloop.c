@@ -20,6 +20,28 @@ typedef struct {
     size_t n;  /* COPY/RECORD: bytes; XFER: number of value references */
 } op_t;
 
+/* Ops i0 .. i1-1: copies, get/set calls, doStep from t by h.  0, or the first failing call's
+ * status with *fail its index. */
+static inline int cl_ops(const op_t *ops, int i0, int i1, double t, double h, int *fail) {
+    for (int i = i0; i < i1; ++i) {
+        const op_t *o = &ops[i];
+        int s;
+        if (o->kind == OP_COPY) { memcpy(o->a, o->b, o->n); continue; }
+        if (o->kind == OP_STEP) s = ((step_f)o->fn)(o->c, t, h, 1);
+        else s = ((xfer_f)o->fn)(o->c, (const unsigned int *)o->a, o->n, o->b);
+        if (s > 1) { *fail = i; return s; }
+    }
+    return 0;
+}
+
+/* Row k of every record array: a copy of its live view. */
+static inline void cl_record(const op_t *rec, int n_rec, long k) {
+    for (int i = 0; i < n_rec; ++i) {
+        const op_t *o = &rec[i];
+        memcpy((char *)o->a + (size_t)k * o->n, o->b, o->n);
+    }
+}
+
 /* Run steps k0..k1-1 (exchange at t_k, record row k, advance), then, when k1 == n_final,
  * the exchange and record at t_n. Advance ops: Gauss-Seidel input copies and sets, doStep,
  * reads. Returns 0, or the failing status with *fail_k and
@@ -31,28 +53,11 @@ __attribute__((visibility("default"))) int dmeda_cloop_run(
     for (long k = k0; k <= k1; ++k) {
         if (k == k1 && k1 != n_final) break;
         double t = t0 + (double)k * h;
-        for (int i = 0; i < n_ex; ++i) {
-            const op_t *o = &ex[i];
-            if (o->kind == OP_COPY) {
-                memcpy(o->a, o->b, o->n);
-            } else {
-                int s = ((xfer_f)o->fn)(o->c, (const unsigned int *)o->a, o->n, o->b);
-                if (s > 1) { *fail_k = k; *fail_op = i; return s; }
-            }
-        }
-        for (int i = 0; i < n_rec; ++i) {
-            const op_t *o = &rec[i];
-            memcpy((char *)o->a + (size_t)k * o->n, o->b, o->n);
-        }
+        int i, s;
+        if ((s = cl_ops(ex, 0, n_ex, t, h, &i))) { *fail_k = k; *fail_op = i; return s; }
+        cl_record(rec, n_rec, k);
         if (k == n_final) break;
-        for (int i = 0; i < n_adv; ++i) {
-            const op_t *o = &adv[i];
-            int s;
-            if (o->kind == OP_COPY) { memcpy(o->a, o->b, o->n); continue; }
-            if (o->kind == OP_STEP) s = ((step_f)o->fn)(o->c, t, h, 1);
-            else s = ((xfer_f)o->fn)(o->c, (const unsigned int *)o->a, o->n, o->b);
-            if (s > 1) { *fail_k = k; *fail_op = n_ex + n_rec + i; return s; }
-        }
+        if ((s = cl_ops(adv, 0, n_adv, t, h, &i))) { *fail_k = k; *fail_op = n_ex + n_rec + i; return s; }
     }
     return 0;
 }
@@ -134,17 +139,11 @@ static inline void cl_relax(void) {
 static int cl_blocks(const cloop_pool *p, int b0, int b1, int *fail_op, int *status) {
     int failed = 0;
     for (int b = b0; b < b1; ++b) {
-        for (int i = p->block_start[b]; i < p->block_start[b + 1]; ++i) {
-            const op_t *o = &p->adv[i];
-            int s;
-            if (o->kind == OP_COPY) { memcpy(o->a, o->b, o->n); continue; }
-            if (o->kind == OP_STEP) s = ((step_f)o->fn)(o->c, p->t, p->h, 1);
-            else s = ((xfer_f)o->fn)(o->c, (const unsigned int *)o->a, o->n, o->b);
-            if (s > 1) {
-                if (!failed) { *fail_op = i; *status = s; }
-                ++failed;
-                break; /* the rest of this block's ops: not after a failed call */
-            }
+        /* a failed call ends its block's ops */
+        int i, s = cl_ops(p->adv, p->block_start[b], p->block_start[b + 1], p->t, p->h, &i);
+        if (s) {
+            if (!failed) { *fail_op = i; *status = s; }
+            ++failed;
         }
     }
     return failed;
@@ -267,12 +266,8 @@ __attribute__((visibility("default"))) void dmeda_cloop_pool_free(cloop_pool *p)
  * *fail_op (into adv) and *n_failed. */
 static int cl_phase(cloop_pool *p, int f, int *fail_op, int *n_failed) {
     static atomic_long generation = 0; /* one count for every pool: a phase's number, never reused */
-    for (int i = p->pulls[2 * f]; i < p->pulls[2 * f + 1]; ++i) {
-        const op_t *o = &p->adv[i];
-        if (o->kind == OP_COPY) { memcpy(o->a, o->b, o->n); continue; }
-        int s = ((xfer_f)o->fn)(o->c, (const unsigned int *)o->a, o->n, o->b);
-        if (s > 1) { *fail_op = i; *n_failed = 1; return s; }
-    }
+    int s = cl_ops(p->adv, p->pulls[2 * f], p->pulls[2 * f + 1], p->t, p->h, fail_op);
+    if (s) { *n_failed = 1; return s; }
     p->phase = f;
     long g = atomic_fetch_add(&generation, 1) + 1;
     for (int j = 0; j < p->n_workers; ++j)
@@ -302,26 +297,14 @@ __attribute__((visibility("default"))) int dmeda_cloop_run_parallel(
     for (long k = k0; k <= k1; ++k) {
         if (k == k1 && k1 != n_final) break;
         double t = t0 + (double)k * h;
-        for (int i = 0; i < n_ex; ++i) {
-            const op_t *o = &ex[i];
-            if (o->kind == OP_COPY) {
-                memcpy(o->a, o->b, o->n);
-            } else {
-                int s = ((xfer_f)o->fn)(o->c, (const unsigned int *)o->a, o->n, o->b);
-                if (s > 1) { *fail_k = k; *fail_op = i; *n_failed = 1; return s; }
-            }
-        }
-        for (int i = 0; i < n_rec; ++i) {
-            const op_t *o = &rec[i];
-            memcpy((char *)o->a + (size_t)k * o->n, o->b, o->n);
-        }
+        int i, s;
+        if ((s = cl_ops(ex, 0, n_ex, t, h, &i))) { *fail_k = k; *fail_op = i; *n_failed = 1; return s; }
+        cl_record(rec, n_rec, k);
         if (k == n_final) break;
         p->t = t;
         p->h = h;
         for (int f = 0; f < p->n_phases; ++f) {
-            int op = -1;
-            int s = cl_phase(p, f, &op, n_failed);
-            if (s) { *fail_k = k; *fail_op = n_ex + n_rec + op; return s; }
+            if ((s = cl_phase(p, f, &i, n_failed))) { *fail_k = k; *fail_op = n_ex + n_rec + i; return s; }
         }
     }
     return 0;
