@@ -231,7 +231,8 @@ def test_fmu_thread_rows_give_the_speedup_over_one_thread():
 
 
 def test_fmu_thread_tables_are_those_measured_heavy_and_light():
-    """One table per measured case: ``threads`` (heavy FMUs) and ``threads_light``; none left out."""
+    """One table per measured case: ``threads`` (heavy FMUs), ``threads_light`` and
+    ``threads_gauss_seidel``; none left out."""
     from dmeda_ctrl.bench.exp_planning import _thread_tables
 
     def par(substeps: int, one: float, two: float) -> dict:
@@ -248,6 +249,12 @@ def test_fmu_thread_tables_are_those_measured_heavy_and_light():
 
     tables = _thread_tables({"threads": par(10_000, 800.0, 410.0), "threads_light": par(100, 8.0, 5.0)})
     assert [t.name for t in tables] == ["fmu_threads", "fmu_threads_light"]
-    assert "4 CS FMUs x 100 internal steps" in tables[1].title
+    assert "4 CS FMUs x 100 internal steps, wall" in tables[1].title
     assert tables[1].rows[1]["speedup"] == pytest.approx(1.6, rel=1e-15)
     assert [t.name for t in _thread_tables({"threads": None, "threads_light": None})] == []
+    # Gauss-Seidel: its own table, the waves in the title
+    gs = {**par(100, 14.0, 10.5), "order": "gauss-seidel", "waves": [["o0", "o1", "o2"], ["o3"]]}
+    tables = _thread_tables({"threads_gauss_seidel": gs})
+    assert [t.name for t in tables] == ["fmu_threads_gauss_seidel"]
+    assert "100 internal steps, Gauss-Seidel waves {o0, o1, o2} {o3}, wall" in tables[0].title
+    assert tables[0].rows[1]["speedup"] == pytest.approx(14.0 / 10.5, rel=1e-15)

@@ -422,13 +422,25 @@ def fmu(ctx: BenchContext) -> ExperimentResult:
 
 
 def _thread_tables(data: dict[str, Any]) -> list[Table]:
-    """The parallel-stepping tables of the heavy and the light FMUs (those measured)."""
+    """The parallel-stepping tables of the heavy and the light FMUs, Jacobi, and of the light
+    ones under Gauss–Seidel (those measured)."""
     tables = []
-    for key, name in (("threads", "fmu_threads"), ("threads_light", "fmu_threads_light")):
+    names = (
+        ("threads", "fmu_threads"),
+        ("threads_light", "fmu_threads_light"),
+        ("threads_gauss_seidel", "fmu_threads_gauss_seidel"),
+    )
+    for key, name in names:
         par = data.get(key)
         if par:
+            order = par.get("order", "jacobi")
+            waves = (
+                ""
+                if order == "jacobi"
+                else ", Gauss-Seidel waves " + " ".join("{" + ", ".join(w) + "}" for w in par["waves"])
+            )
             title = (
-                f"Parallel stepping: {par['fmus']} CS FMUs x {par['substeps']} internal steps, "
+                f"Parallel stepping: {par['fmus']} CS FMUs x {par['substeps']} internal steps{waves}, "
                 f"wall-time medians of {par['rounds']} interleaved rounds ({par['cpu_count']} CPUs)"
             )
             tables.append(Table(name, title, _thread_rows(par), timing=True))

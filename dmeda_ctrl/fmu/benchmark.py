@@ -194,7 +194,8 @@ def cosim_benchmark(
     threads : int
         Threads of :func:`~dmeda_ctrl.fmu.threadbench.thread_benchmark` (four heavy CS FMUs
         with 1 and *threads* threads, into ``threads``; four light ones, :data:`LIGHT_SUBSTEPS`
-        internal steps a communication step, into ``threads_light``); 0 leaves them out.
+        internal steps a communication step, into ``threads_light``, and the same under
+        Gauss–Seidel, into ``threads_gauss_seidel``); 0 leaves them out.
     stream_duration : float, optional
         Simulated time of the peer benchmark's runs with the CSV written while stepping
         (default *duration*).
@@ -234,11 +235,19 @@ def cosim_benchmark(
         rounds = max(3, int(repeats))
         par = thread_benchmark(Path(tmp), duration, rounds=rounds, threads=threads) if threads else None
         # FMUs of some microseconds a step: what a hand-over between threads costs
-        light = (
-            thread_benchmark(Path(tmp), duration, rounds=rounds, threads=threads, substeps=LIGHT_SUBSTEPS)
-            if threads
-            else None
-        )
+        light = gauss_seidel = None
+        if threads:
+            light = thread_benchmark(
+                Path(tmp), duration, rounds=rounds, threads=threads, substeps=LIGHT_SUBSTEPS
+            )
+            gauss_seidel = thread_benchmark(
+                Path(tmp),
+                duration,
+                rounds=rounds,
+                threads=threads,
+                substeps=LIGHT_SUBSTEPS,
+                order="gauss-seidel",
+            )
     cases["native"] = _row(native.t.size - 1, native_s, native.meta["loop_seconds"])
     master, hand = results["system_cs"], results["hand_loop"]
     return {
@@ -259,6 +268,7 @@ def cosim_benchmark(
         "peers": peer,
         "threads": par,
         "threads_light": light,
+        "threads_gauss_seidel": gauss_seidel,
         "note": "CPU time of the stepping loop (master, hand); native = models.simulation rk4 "
         "(compiled, with outputs); best of interleaved repeats on a shared 2-core machine",
     }

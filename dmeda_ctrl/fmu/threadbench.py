@@ -4,7 +4,7 @@ Four (by default) Van der Pol oscillators ``ẍ = μ (1 - x²) ẋ - x + u``, ex
 toolbox's :func:`~dmeda_ctrl.fmu.export.export_model` as FMI 2 Co-Simulation FMUs whose
 internal RK4 takes *substeps* steps per communication step, so ``doStep`` dominates a
 step; each is driven by the next one's position (``o_{i+1}.y -> o_i.u``, no direct
-feedthrough). The same system runs with one thread and with *threads* threads in
+feedthrough), Jacobi or Gauss–Seidel. The same system runs with one thread and with *threads* threads in
 interleaved rounds (load changes hit both alike); the report gives the medians of the
 loops' wall times, the speed-up (ratio of the medians, and median of the per-round
 ratios), and checks that every run recorded bitwise the same values. A control measures
@@ -26,7 +26,7 @@ from dmeda_ctrl.errors import BenchmarkError
 
 from .blocks import FMUBlock
 from .export import export_model
-from .parallel import thread_control
+from .parallel import thread_control, waves
 from .system import System, SystemOptions
 
 __all__ = ["oscillator_fmu", "thread_benchmark"]
@@ -64,12 +64,22 @@ def oscillator_fmu(path: Path, internal_step: float) -> Path:
     ).path
 
 
-def _ring(path: Path, n: int, threads: int) -> System:
+_ORDERS = ("jacobi", "gauss-seidel")
+
+
+def _waves(n: int, order: str) -> list[list[str]]:
+    """The ring's waves in *order* (Jacobi: one), by block name."""
+    names = [f"o{i}" for i in range(n)]
+    sources = {f"o{i}": {f"o{(i + 1) % n}"} for i in range(n)}
+    return [[names[i] for i in w] for w in waves(names, sources, order == "gauss-seidel")]
+
+
+def _ring(path: Path, n: int, threads: int, order: str = "jacobi") -> System:
     blocks = [FMUBlock(f"o{i}", path) for i in range(n)]
     conns = [(f"o{(i + 1) % n}.y", f"o{i}.u") for i in range(n)]
     params = {f"o{i}.mu": 0.5 + 0.25 * i for i in range(n)}
     start = {f"o{i}.x": 1.0 + 0.1 * i for i in range(n)}
-    return System(blocks, conns, params, start, options=SystemOptions(threads=threads))
+    return System(blocks, conns, params, start, options=SystemOptions(threads=threads, order=order))
 
 
 def thread_benchmark(
@@ -80,6 +90,7 @@ def thread_benchmark(
     threads: int = 2,
     fmus: int = 4,
     substeps: int = 10_000,
+    order: str = "jacobi",
 ) -> dict[str, Any]:
     """Wall time of the ring with 1 and *threads* threads, interleaved rounds.
 
@@ -97,6 +108,10 @@ def thread_benchmark(
         Oscillators in the ring.
     substeps : int
         Internal RK4 steps of each FMU per communication step.
+    order : {"jacobi", "gauss-seidel"}
+        The stepping order. Gauss–Seidel in the ring's order: ``o_{n-1}`` reads ``o_0``'s new
+        value, so the waves are ``{o_0 … o_{n-2}}, {o_{n-1}}`` (at most ``n / (n/2 + 1)``
+        on two threads); the waves are reported.
 
     Returns
     -------
@@ -105,26 +120,31 @@ def thread_benchmark(
         ``speedup`` (ratio of the medians), ``speedup_rounds`` (median of the per-round
         ratios), ``threads_used``, ``identical`` (always True: a difference raises),
         ``control_speedup`` (two hashing threads against one, the machine's share of a
-        second core), ``cpu_count`` and the set-up.
+        second core), ``loop`` (the loop that ran), ``cpu_count`` and the set-up (with
+        ``order`` and its ``waves``).
 
     Raises
     ------
     BenchmarkError
         Bad arguments, or a parallel run whose values differ from the one-thread run.
     """
-    if int(rounds) < 1 or int(threads) < 2 or int(fmus) < 2 or int(substeps) < 1:
-        raise BenchmarkError(f"bad thread benchmark set-up: rounds {rounds}, threads {threads}, fmus {fmus}")
+    if int(rounds) < 1 or int(threads) < 2 or int(fmus) < 2 or int(substeps) < 1 or order not in _ORDERS:
+        raise BenchmarkError(
+            f"bad thread benchmark set-up: rounds {rounds}, threads {threads}, fmus {fmus}, order {order!r}"
+        )
     path = oscillator_fmu(Path(folder) / "oscillator_heavy.fmu", step / int(substeps))
     walls: dict[int, list[float]] = {1: [], int(threads): []}
     reference: dict[str, np.ndarray] | None = None
-    steps, used = 0, 1
+    steps, used, loop = 0, 1, ""
     control: list[tuple[float, float]] = []
     data = bytes(8 * 2**20)
     for _ in range(int(rounds)):
         control.append(thread_control(data))
         for n_threads in walls:
-            with _ring(path, int(fmus), n_threads) as system:
+            with _ring(path, int(fmus), n_threads, order) as system:
                 res = system.run(duration, step)
+            if n_threads > 1:
+                loop = str(res.meta["loop"])
             walls[n_threads].append(float(res.meta["loop_seconds"]))
             steps = int(res.meta["steps"])
             used = max(used, int(res.meta["threads"]))
@@ -141,6 +161,9 @@ def thread_benchmark(
         "rounds": int(rounds),
         "threads": int(threads),
         "threads_used": used,
+        "order": order,
+        "waves": _waves(int(fmus), order),
+        "loop": loop,
         "cpu_count": os.cpu_count(),
         "us_per_step": {str(n): 1e6 * float(np.median(w)) / steps for n, w in walls.items()},
         "speedup": float(np.median(one) / np.median(many)),
