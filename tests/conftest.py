@@ -60,6 +60,17 @@ def _register_fixture_module(name: str, path: Path) -> None:
 _register_fixture_module("dmeda_fmu_test_cache", FIXTURES / "fmu" / "fmu_cache.py")
 #: Tables and helpers of the streamed-CSV tests (``import dmeda_csv_test_tables``).
 _register_fixture_module("dmeda_csv_test_tables", FIXTURES / "fmu" / "csv_tables.py")
+#: The hostile table's files, set-ups, case types and runners (``import dmeda_hostile``).
+_register_fixture_module("dmeda_hostile", FIXTURES / "hostile.py")
+
+
+@pytest.fixture(scope="module")
+def hostile(tmp_path_factory) -> Path:
+    """Read-only hostile input files shared by the cases of tests/test_hostile_*.py (the ``{h}``
+    of their tables)."""
+    import dmeda_hostile  # registered above
+
+    return dmeda_hostile.write_files(tmp_path_factory.mktemp("hostile"))
 
 
 @pytest.fixture(params=["compiled", "python", "fallback"])
