@@ -1,6 +1,12 @@
-"""dmeda_ctrl.fmu.cloop: the compiled Jacobi loop gives the Python loop's numbers bit for bit."""
+"""dmeda_ctrl.fmu.cloop: the compiled loop gives the Python loop's numbers bit for bit; its
+worker pool gives the serial loop's."""
 
 from __future__ import annotations
+
+import os
+import re
+import subprocess
+from pathlib import Path
 
 import dmeda_fmu_test_cache as cache  # registered by tests/conftest.py
 import numpy as np
@@ -141,3 +147,23 @@ def test_both_loops_leave_the_adapters_at_the_end_time(monkeypatch, env):
     assert res.meta["loop"] == ("compiled" if env == "1" else "python (DMEDA_FMU_COMPILED_LOOP=0)")
     for b in blocks:
         assert b.adapter.time == pytest.approx(0.3, abs=1e-12), b.name
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="pins the threads to one CPU")
+def test_the_worker_pool_gives_the_serial_numbers_and_takes_back_late_chunks(tmp_path):
+    """``cloop.c``'s pool on fake FMUs (a C program, tests/fixtures/fmu/cloop_phases.c): three
+    phases of 3, 1 and 1 blocks (pulls between them) on 1, 2 and 3 chunks, 20 runs each, with
+    and without a failing block, every thread free and then pinned to one CPU. Each run ends
+    with bitwise the serial loop's states (and its failure's step, op and count); pinned, the
+    caller takes the chunks its workers have not begun (the program counts them)."""
+    from dmeda_ctrl.fmu import build
+
+    source = Path(__file__).resolve().parent / "fixtures" / "fmu" / "cloop_phases.c"
+    c_dir = Path(build.__file__).resolve().parent / "c"
+    program = tmp_path / "cloop_phases"
+    cc = [build.find_compiler(), "-O1", "-pthread", f"-I{c_dir}", str(source), "-o", str(program)]
+    subprocess.run(cc, check=True, capture_output=True, timeout=120)
+    run = subprocess.run([str(program)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stdout + run.stderr
+    taken = int(re.search(r"pinned: (\d+) steps", run.stdout).group(1))
+    assert taken > 0, run.stdout

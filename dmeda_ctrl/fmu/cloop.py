@@ -19,8 +19,10 @@ whose input copies and sets run first, on the caller's thread, in sequence order
 FMUs are dealt in contiguous chunks, the caller's thread running the first. A phase is handed
 over through a word per worker that both sides spin on (then sleep on a condition variable:
 between chunks and after the run the workers take no CPU), so it costs some microseconds, not
-the tens of microseconds of waking a Python thread. Each block's calls are those of one
-thread, in the same order: the same numbers. A call that fails ends its block's step, the
+the tens of microseconds of waking a Python thread. A chunk whose worker has not begun it by
+the time the caller's own chunk is done (its CPU busy with other work) is run by the caller,
+so on a machine without free cores a step costs about what it costs on one thread. Each
+block's calls are those of one thread, in the same order: the same numbers. A call that fails ends its block's step, the
 other blocks of the phase complete theirs, the later phases do not run, and the first failure
 in sequence order is raised (two blocks stopping in one phase end the run at the step's start,
 as one thread does).

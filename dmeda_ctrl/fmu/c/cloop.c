@@ -76,7 +76,10 @@ __attribute__((visibility("default"))) int dmeda_cloop_run(
  * sleeping thread is woken by an interrupt between CPUs (tens of microseconds), which is what
  * the spinning avoids while phases follow each other; between chunks (the caller's checks in
  * Python) and after a run the workers sleep, so they take no CPU from anyone.  A worker with
- * no block in a phase is not woken for it.
+ * no block in a phase is not woken for it.  A chunk whose worker has not begun it when the
+ * caller's own chunk is done is run by the caller (each side claims it with a compare-and-swap
+ * on the worker's claimed word; one wins): on a machine whose other CPUs are busy, a phase
+ * then costs about what it costs on one thread, not a wait for the scheduler.
  *
  * A failing call (status > 1) ends that block's ops; the thread goes on with its next block, as
  * the Python stepper does.  After the phase, the failure first in sequence order is returned,
@@ -93,6 +96,7 @@ __attribute__((visibility("default"))) int dmeda_cloop_run(
 typedef struct {
     _Alignas(CACHE_LINE) atomic_long go; /* generation to run; -1: end */
     _Alignas(CACHE_LINE) atomic_long done;
+    atomic_long claimed; /* the last generation whose chunk was taken (by the worker or the caller) */
     atomic_int sleeping; /* the worker sleeps (or is about to) on cv */
     atomic_int waiter;   /* the caller sleeps waiting for done */
     pthread_mutex_t mu;
@@ -149,6 +153,23 @@ static int cl_blocks(const cloop_pool *p, int b0, int b1, int *fail_op, int *sta
     return failed;
 }
 
+/* Take the chunk of generation g: the worker, or the caller when the worker has not begun it
+ * by the time the caller's own chunk is done (a worker whose CPU runs something else, or that
+ * is still waking).  Generations only grow: whether this side took it. */
+static inline int cl_claim(cloop_worker *w, long g) {
+    long c = atomic_load(&w->claimed);
+    while (c < g)
+        if (atomic_compare_exchange_weak(&w->claimed, &c, g)) return 1;
+    return 0;
+}
+
+/* blocks that failed in a chunk, folded into the phase's count and its first failure */
+static inline void cl_fold(int *failed, int *op, int *status, int f, int f_op, int f_status) {
+    if (!f) return;
+    if (!*failed || f_op < *op) { *op = f_op; *status = f_status; }
+    *failed += f;
+}
+
 static void *cl_worker_main(void *arg) {
     cloop_worker *w = (cloop_worker *)arg;
     long seen = 0;
@@ -172,6 +193,7 @@ static void *cl_worker_main(void *arg) {
         }
         if (g < 0) return NULL;
         seen = g;
+        if (!cl_claim(w, g)) continue; /* the caller ran this chunk: it was late */
         w->failed = cl_blocks(w->pool, cl_chunk(w->pool, w->j + 1), cl_chunk(w->pool, w->j + 2),
                               &w->fail_op, &w->status);
         atomic_store(&w->done, g); /* sequentially consistent: not reordered with the load of waiter */
@@ -276,12 +298,16 @@ static int cl_phase(cloop_pool *p, int f, int *fail_op, int *n_failed) {
     int failed = cl_blocks(p, cl_chunk(p, 0), cl_chunk(p, 1), &op, &status);
     for (int j = 0; j < p->n_workers; ++j) {
         cloop_worker *w = &p->w[j];
-        if (cl_chunk(p, j + 1) == cl_chunk(p, j + 2)) continue;
-        cl_wait(w, g);
-        if (w->failed) {
-            if (!failed || w->fail_op < op) { op = w->fail_op; status = w->status; }
-            failed += w->failed;
+        int b0 = cl_chunk(p, j + 1), b1 = cl_chunk(p, j + 2);
+        if (b0 == b1) continue;
+        if (cl_claim(w, g)) { /* not begun: run here rather than wait */
+            int f_op = -1, f_status = 0;
+            int f = cl_blocks(p, b0, b1, &f_op, &f_status);
+            cl_fold(&failed, &op, &status, f, f_op, f_status);
+            continue;
         }
+        cl_wait(w, g);
+        cl_fold(&failed, &op, &status, w->failed, w->fail_op, w->status);
     }
     *fail_op = op;
     *n_failed = failed;
