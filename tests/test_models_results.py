@@ -1,13 +1,16 @@
 """models/results.py: a run's result assembled from its states alone (CVODES, the master's
-path) equals the fixed-step simulator's own record, output by output and metric by metric."""
+path) equals the fixed-step simulator's own record, output by output and metric by metric;
+a result's outputs (its arrays, ``to_dict``, ``save_csv``, ``plot``, ``state``)."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
 
+from dmeda_ctrl.errors import ModelError
 from dmeda_ctrl.models.results import assemble_result, run_metrics
 from dmeda_ctrl.models.simulation import simulate
 from dmeda_ctrl.models.tracking_loop import closed_loop
@@ -53,3 +56,30 @@ def test_run_metrics_of_a_perfect_track_are_zero():
     }
     m = run_metrics(loop, run.t, run.states, signals)
     assert m.position_error_max == 0.0 and m.itae_position == 0.0 and n == 201
+
+
+def test_result_outputs_csv_plot_dict(tmp_path):
+    loop = closed_loop(reference="circle")
+    res = simulate(loop, 3.0, dt=1e-3, initial_offset=0.1)
+    assert res.t[0] == 0.0 and res.t[-1] == pytest.approx(3.0) and res.states.shape == (3001, 9)
+    assert res.refs.shape == (3001, 7) and res.z2.shape == res.xt.shape == (3001, 2)
+    np.testing.assert_allclose(res.position_error, np.hypot(res.errors[:, 0], res.errors[:, 1]), atol=1e-12)
+    d = res.to_dict()
+    for key in (
+        "position_error_max",
+        "position_error_rms",
+        "steady_position_error_max",
+        "disturbance_estimate_error_max",
+        "overshoot_percent",
+    ):
+        assert key in d
+    json.dumps(d["meta"])
+    csv = res.save_csv(tmp_path / "run.csv", every=10)
+    header = csv.read_text().splitlines()[0].split(",")
+    assert header[:3] == ["t", "x", "y"] and "z2_v_est" in header and "xt_v" in header
+    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    assert data.shape == (301, len(header))
+    res.plot(tmp_path / "run.png")
+    assert (tmp_path / "run.png").stat().st_size > 10_000
+    with pytest.raises(ModelError, match="unknown state 'vv'"):
+        res.state("vv")

@@ -1,4 +1,5 @@
-"""The closed loop (``models/tracking_loop.py``): assembly, Jacobians, outputs, options, the controller interface."""
+"""The closed loop (``models/tracking_loop.py``): assembly, Jacobians, outputs, options (the
+torque limit and the ESO switch also in simulated runs), the controller interface."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
+from test_models_simulation import PAPER
 
 from dmeda_ctrl.config import Config, ESOGains, RobotParameters
 from dmeda_ctrl.errors import ConfigError, ModelError
@@ -14,6 +16,7 @@ from dmeda_ctrl.models.benchmark import PaperLoopConstants, numpy_closed_loop_rh
 from dmeda_ctrl.models.disturbance import acceleration
 from dmeda_ctrl.models.plant import plant_model
 from dmeda_ctrl.models.reference import circle_reference, line_reference
+from dmeda_ctrl.models.simulation import simulate
 from dmeda_ctrl.models.tracking_loop import CLOSED_LOOP_OUTPUTS, ClosedLoopOptions, closed_loop, pade_delay
 from dmeda_ctrl.models.velocity import velocity_controller_model
 
@@ -283,6 +286,23 @@ def test_torque_limit_saturates_both_signs_before_plant_and_eso():
         raw.extend(_numpy(t, x)[1])
     raw = np.array(raw)
     assert (raw > lim).any() and (raw < -lim).any() and (np.abs(raw) < lim).any()  # all three cases seen
+
+
+def test_torque_limit_and_eso_switch():
+    loop = closed_loop(reference="line", options=ClosedLoopOptions(torque_limit=1.0))
+    res = simulate(loop, 5.0, dt=1e-3, initial_offset=0.3)
+    assert np.max(np.abs(res.torques)) <= 1.0 + 1e-12
+    assert np.isclose(np.max(np.abs(res.torques)), 1.0)
+    on = simulate(closed_loop(PAPER, "line", "constant"), 10.0, dt=1e-3, initial_offset=0.3)
+    off = simulate(
+        closed_loop(PAPER, "line", "constant", options=ClosedLoopOptions(use_eso=False)),
+        10.0,
+        dt=1e-3,
+        initial_offset=0.3,
+    )
+    assert off.metrics.steady_position_error_max > 3 * on.metrics.steady_position_error_max
+    # the observer still runs passively when its compensation is off
+    assert off.metrics.disturbance_estimate_error_max < 1.0
 
 
 @pytest.mark.parametrize("eso_input", ["commanded", "applied"])
