@@ -1,125 +1,22 @@
 """Ant walks (``planners/antwalk.py``): exact values on tiny grids, found by mutation testing.
 
-The heuristic tables are recomputed here from the cell coordinates (geometric modes) and
-from an independent Dijkstra (the oracle), cell by cell and direction by direction.
+The walks on hand-made grids (the transition rule's frequencies, backtracking, failed and
+equally long walks, β = 0), ``Colony.improve`` (the local search written into the ant's
+buffers), warm starts, the cells read, and the pheromone updates (``deposit_many``,
+``evaporate_deposit``, ``Colony.mmas_update``) by hand.  The heuristic tables are in
+``test_planners_antwalk_heuristic.py``, the walks against a pure-Python replica in
+``test_planners_antwalk_replica.py``.
 """
 
 from __future__ import annotations
 
-import heapq
-import itertools
 import math
 
 import numpy as np
 import pytest
 
-from dmeda_ctrl.planners.antwalk import Colony, evaporate_deposit, heuristic_log_eta
-from dmeda_ctrl.planners.grid import grid_map, octile_distance
-
-
-def _cells(shape):
-    """(linear index, cell in (x, y[, z]) order) for a blocked array of *shape* ((H, W) or (D, H, W))."""
-    ranges = [range(n) for n in shape[::-1]]  # x fastest
-    for i, rev in enumerate(itertools.product(*ranges[::-1])):
-        yield i, tuple(rev[::-1])
-
-
-def _geometric(shape, goal_cell, mode, eps):
-    dims = shape[::-1]  # (W, H[, D])
-    dirs = list(itertools.product((-1, 0, 1), repeat=len(dims)))
-    dirs = [d[::-1] for d in dirs if any(d)]
-    out = np.empty((math.prod(shape), len(dirs)))
-    for i, c in _cells(shape):
-        hi = octile_distance(c, goal_cell)
-        for k, d in enumerate(dirs):
-            j = tuple(a + b for a, b in zip(c, d))
-            if any(not 0 <= a < n for a, n in zip(j, dims)):
-                out[i, k] = -np.inf
-                continue
-            step, hj = math.sqrt(sum(a * a for a in d)), octile_distance(j, goal_cell)
-            out[i, k] = -math.log(
-                {"local": step, "goal": step + hj, "detour": max(step + hj - hi, 0.0) + eps}[mode]
-            )
-    return out
-
-
-@pytest.mark.parametrize("shape", [(3, 4), (2, 3, 4)])
-@pytest.mark.parametrize("mode", ["local", "goal", "detour"])
-def test_geometric_heuristics_by_hand(shape, mode):
-    """Every entry of the geometric tables on a W != H (!= D) grid, obstacles ignored (1e-12).
-
-    Written against a mutation-run survivor of planners/antwalk.py.
-    """
-    blocked = np.zeros(shape, dtype=bool)
-    blocked.flat[5] = True  # not read by the geometric heuristics
-    grid = grid_map(blocked)
-    goal_cell = (1, 2) if len(shape) == 2 else (1, 2, 1)
-    goal = grid.index(goal_cell)
-    assert np.array_equal(np.asarray(grid.dirs), np.array(list(_dirs(len(shape)))))
-    log_eta, field, reads = heuristic_log_eta(grid, goal, mode, epsilon=0.25)
-    want = _geometric(shape, goal_cell, mode, 0.25)
-    assert field is None and reads.shape == (grid.n_cells,) and not reads.any()
-    assert np.array_equal(np.isinf(log_eta), np.isinf(want))
-    finite = np.isfinite(want)
-    np.testing.assert_allclose(log_eta[finite], want[finite], rtol=0, atol=1e-12)
-
-
-def _dirs(ndim):
-    for d in itertools.product((-1, 0, 1), repeat=ndim):
-        if any(d):
-            yield d[::-1]
-
-
-def _dijkstra(grid, goal):
-    """Independent cost-to-go: Dijkstra over the neighbour table (moves are symmetric)."""
-    dist = np.full(grid.n_cells, np.inf)
-    dist[goal] = 0.0
-    todo = [(0.0, goal)]
-    while todo:
-        d, i = heapq.heappop(todo)
-        if d > dist[i]:
-            continue
-        for k, j in enumerate(grid.neighbours[i]):
-            if j >= 0 and d + grid.step_cost[k] < dist[j]:
-                dist[j] = d + grid.step_cost[k]
-                heapq.heappush(todo, (dist[j], int(j)))
-    return dist
-
-
-@pytest.mark.parametrize("shape", [(4, 5), (2, 3, 4)])
-def test_oracle_detour_heuristic_by_hand(shape):
-    """cost-to-go oracle: log 1/(max(d + h_j - h_i, 0) + eps) with h from Dijkstra; -inf on
-    blocked moves and on cells that cannot reach the goal; reads = the reachable cells.
-
-    Written against a mutation-run survivor of planners/antwalk.py.
-    """
-    blocked = np.zeros(shape, dtype=bool)
-    if len(shape) == 2:
-        blocked[1, :] = True
-        blocked[1, 3] = False  # a gap: detours around the wall
-        blocked[2, 0:2] = True  # walls off the corner cell (x=0, y=3)
-        blocked[3, 1] = True
-        goal = grid_map(blocked).index((4, 0))
-    else:
-        blocked[:, 1, 0:3] = True  # a wall with a gap at x = 3
-        goal = grid_map(blocked).index((0, 0, 1))
-    grid = grid_map(blocked)
-    log_eta, field, reads = heuristic_log_eta(grid, goal, "field", epsilon=0.3)
-    h = _dijkstra(grid, goal)
-    np.testing.assert_allclose(field, h, rtol=0, atol=1e-12)
-    assert np.array_equal(reads, np.isfinite(h))
-    if len(shape) == 2:
-        assert np.isinf(h[grid.index((0, 3))]) and np.isfinite(h).sum() < grid.n_cells - 1
-    want = np.full(grid.neighbours.shape, -np.inf)
-    for i, k in np.ndindex(*want.shape):
-        j = grid.neighbours[i, k]
-        if j >= 0 and np.isfinite(h[i]) and np.isfinite(h[j]):
-            want[i, k] = -math.log(max(grid.step_cost[k] + h[j] - h[i], 0.0) + 0.3)
-    assert np.array_equal(np.isinf(log_eta), np.isinf(want))
-    finite = np.isfinite(want)
-    np.testing.assert_allclose(log_eta[finite], want[finite], rtol=0, atol=1e-12)
-    assert (log_eta[finite] <= -math.log(0.3) + 1e-12).all()
-    assert np.isclose(log_eta[finite].max(), -math.log(0.3))  # steps that lose no ground
+from dmeda_ctrl.planners.antwalk import Colony, evaporate_deposit
+from dmeda_ctrl.planners.grid import grid_map
 
 
 # ------------------------------------------------------------------ walks (Colony.walk / walk_ants)
@@ -225,131 +122,6 @@ def test_deposit_many_by_hand():
     deposit_many(tau, 0.2, paths, dirs, lens, amounts, 0.05)
     np.testing.assert_allclose(tau, want, rtol=0, atol=1e-15)
     assert tau[0, 2] == 0.05 and tau[2, 0] == pytest.approx(0.04 * 0.8 + 0.25, abs=1e-15)
-
-
-# ------------------------------------------------------- walks against a pure-Python replica
-def _replica(nbr, cost, tau, log_eta, alpha, beta, q0, start, goal, n_ants, seed):
-    """The documented walk, written independently in plain Python: tabu set, step back at a
-    dead end (the dead end stays tabu), arg-max (first slot) with probability q0, else the
-    roulette over exp(e − e_max) in slot order.  numba's ``np.random`` after ``seed(s)`` draws
-    the same doubles as ``numpy.random.RandomState(s)`` (checked in the test)."""
-    rs = np.random.RandomState(seed)
-    walks, seen = [], set()
-    for _ in range(n_ants):
-        stack, steps, tabu = [start], [], {start}
-        while stack and stack[-1] != goal:
-            cur = stack[-1]
-            seen.add(cur)
-            options = [
-                (k, alpha * math.log(tau[cur, k]) + beta * log_eta[cur, k])
-                for k in range(nbr.shape[1])
-                if nbr[cur, k] >= 0 and int(nbr[cur, k]) not in tabu and log_eta[cur, k] > -np.inf
-            ]
-            if not options:
-                stack.pop()
-                if steps:
-                    steps.pop()
-                continue
-            emax = max(e for _, e in options)
-            best = next(k for k, e in options if e == emax)
-            if q0 > 0.0 and rs.random_sample() < q0:
-                choice = best
-            else:
-                weights = [(k, math.exp(e - emax)) for k, e in options]
-                r, acc, choice = rs.random_sample() * sum(w for _, w in weights), 0.0, best
-                for k, w in weights:
-                    acc += w
-                    if r < acc:
-                        choice = k
-                        break
-            nxt = int(nbr[cur, choice])
-            stack.append(nxt)
-            steps.append(choice)
-            tabu.add(nxt)
-        if stack:
-            walks.append((stack, steps, sum(float(cost[k]) for k in steps)))
-        else:
-            walks.append(([], [], math.inf))
-    return walks, seen
-
-
-def _maze(shape, seed, fill):
-    rng = np.random.default_rng(seed)
-    blocked = rng.random(shape) < fill
-    blocked.flat[0] = blocked.flat[-1] = False
-    return grid_map(blocked)
-
-
-@pytest.mark.parametrize(("shape", "maze", "q0"), [((9, 11), 4, 0.0), ((9, 11), 4, 0.5), ((3, 4, 5), 0, 0.3)])
-def test_walks_equal_a_pure_python_replica_draw_for_draw(shape, maze, q0):
-    """Three successive calls of 40 ants on a random maze (dead ends, backtracking, every
-    2-D direction slot used), random pheromone, goal heuristic, start at the far corner from the
-    goal: every path, direction slot, length (exact), the cells read, the stamps and the
-    global best equal the replica's.
-
-    Written against a mutation-run survivor of planners/antwalk.py.
-    """
-    from dmeda_ctrl.planners.antwalk import Colony
-
-    grid = _maze(shape, maze, 0.3 if len(shape) == 2 else 0.25)  # seeds with the goal reachable
-    start, goal = grid.n_cells - 1, 0
-    colony = Colony(grid, start, goal, "goal", 0.1, 40, 1.0)
-    colony.tau[:] = np.random.default_rng(5).uniform(0.2, 3.0, colony.tau.shape)
-    alpha, beta, seen, lengths, best_walk = 1.3, 2.2, set(), [], ([], [], math.inf)
-    for call in range(3):
-        rng_seed = 100 + call
-        seed = int(np.random.default_rng(rng_seed).integers(0, 2**31 - 1))
-        want, want_seen = _replica(
-            grid.neighbours,
-            grid.step_cost,
-            colony.tau,
-            colony.log_eta,
-            alpha,
-            beta,
-            q0,
-            start,
-            goal,
-            40,
-            seed,
-        )
-        best = colony.walk(40, alpha, beta, q0, np.random.default_rng(rng_seed))
-        seen |= want_seen
-        assert colony.stamp == 40 * (call + 1) and colony.walks == 40 * (call + 1)
-        for a, (path, steps, length) in enumerate(want):
-            got_path, got_dirs, got_length = colony.ant(a)
-            assert got_path.tolist() == path and got_dirs[: len(steps)].tolist() == steps
-            assert got_length == length
-        lengths += [length for _, _, length in want]
-        top = want[int(np.argmin([length for _, _, length in want]))]  # the iteration best
-        if top[2] < best_walk[2] - 1e-12:  # replaces the global best only if shorter
-            best_walk = top
-        assert best == int(np.argmin([length for _, _, length in want]))
-        assert colony.best_length == min(lengths) == best_walk[2]
-        assert colony.best_path.tolist() == best_walk[0] and colony.best_dirs[:-1].tolist() == best_walk[1]
-        assert np.flatnonzero(colony.seen).tolist() == sorted(seen) and colony.seen.max() == 1
-    used = {k for _, steps, _ in want for k in steps}
-    assert np.isfinite(lengths).all()
-    if len(shape) == 2:  # slot 0 among them: an arg-max "best = 0" is no dead end
-        assert used == set(range(8))
-
-
-def test_numba_draws_equal_random_state():
-    """The replica's premise: after ``np.random.seed(s)`` numba draws RandomState(s)'s doubles.
-
-    Written against a mutation-run survivor of planners/antwalk.py.
-    """
-    from numba import njit
-
-    @njit
-    def draws(seed, n):
-        np.random.seed(seed)
-        out = np.empty(n)
-        for i in range(n):
-            out[i] = np.random.random()
-        return out
-
-    for seed in (0, 7, 2**31 - 2):
-        assert np.array_equal(draws(seed, 200), np.random.RandomState(seed).random_sample(200))
 
 
 def test_failed_walks_overwrite_the_buffers_of_earlier_successes():
@@ -521,69 +293,6 @@ def test_read_cells_reports_the_window_searchs_reads():
     assert not reads["walk"].any() and not reads["heuristic"].any()
 
 
-# --- heuristic kernels (mutants #0-86) ---
-def _impossible_geometric(grid):
-    """Moves that leave the box, from the cell coordinates (the obstacles are not read)."""
-    dims = np.array(grid.shape[::-1])  # (W, H[, D])
-    want = np.zeros(grid.neighbours.shape, dtype=bool)
-    for i, c in _cells(grid.shape):
-        for k, d in enumerate(np.asarray(grid.dirs)):
-            j = np.array(c) + d
-            want[i, k] = bool(((j < 0) | (j >= dims)).any())
-    return want
-
-
-@pytest.mark.parametrize("shape", [(4, 5), (2, 3, 4)])
-@pytest.mark.parametrize("mode", ["local", "goal", "detour", "cost-to-go"])
-def test_impossible_moves_are_minus_infinity_and_nothing_else_is_infinite_or_nan(shape, mode):
-    """An impossible move has log η = -inf exactly (η = 0: the roulette never takes it), never
-    +inf or NaN; every other entry is finite.  Geometric: off-map moves; oracle: blocked moves
-    and moves from or into cells that cannot reach the goal (independent Dijkstra).
-
-    Written against a mutation-run survivor of planners/antwalk.py.
-    """
-    blocked = np.zeros(shape, dtype=bool)
-    blocked.flat[[3, 7, 8]] = True
-    grid = grid_map(blocked)
-    goal = grid.n_cells - 1
-    log_eta = heuristic_log_eta(grid, goal, mode, epsilon=0.2)[0]
-    if mode == "cost-to-go":
-        h = _dijkstra(grid, goal)
-        assert np.isinf(h).sum() >= 3  # the blocked cells at least
-        nbr = grid.neighbours
-        impossible = (nbr < 0) | ~np.isfinite(h)[:, None] | ~np.isfinite(h[np.maximum(nbr, 0)])
-    else:
-        impossible = _impossible_geometric(grid)
-    assert impossible.any() and not impossible.all()
-    assert np.array_equal(log_eta == -np.inf, impossible)
-    assert np.isfinite(log_eta[~impossible]).all()
-
-
-@pytest.mark.parametrize("shape", [(40, 50), (8, 9, 10)])
-def test_oracle_clamps_the_rounding_of_negative_detours(shape):
-    """On open maps the float cost-to-go rounds some detours d + h_j - h_i to about -1e-14
-    (equal-length routes summed in another order).  The documented max(., 0) clamp makes
-    log η <= -log eps hold exactly (no tolerance), with equality on those steps; every entry
-    matches an independent Dijkstra to 1e-12.
-
-    Written against a mutation-run survivor of planners/antwalk.py.
-    """
-    grid = grid_map(np.zeros(shape, dtype=bool))
-    eps = 0.3
-    log_eta, field, _ = heuristic_log_eta(grid, 0, "field", epsilon=eps)
-    nbr = grid.neighbours
-    i, k = np.nonzero(nbr >= 0)
-    j = nbr[i, k]
-    detour = grid.step_cost[k] + field[j] - field[i]
-    assert (detour < 0).any() and detour.min() > -1e-12  # the premise: rounding, not a bug
-    assert (log_eta[i, k] <= -math.log(eps)).all()
-    assert (log_eta[i, k][detour <= 0] == -math.log(eps)).all()
-    h = _dijkstra(grid, 0)
-    want = [-math.log(max(grid.step_cost[b] + h[c] - h[a], 0.0) + eps) for a, b, c in zip(i, k, j)]
-    np.testing.assert_allclose(log_eta[i, k], want, rtol=0, atol=1e-12)
-    assert (log_eta[nbr < 0] == -np.inf).all()
-
-
 # --- rest of walk_ants (mutants #132-176) ---
 def test_at_beta_zero_the_transition_rule_ignores_eta_but_a_zero_eta_stays_no_move():
     """β = 0: w = τ^α, so P(A) = τ_A^α/(τ_A^α + τ_B^α) whatever η_A, η_B (4000 ants, 4.5 σ);
@@ -604,83 +313,6 @@ def test_at_beta_zero_the_transition_rule_ignores_eta_but_a_zero_eta_stays_no_mo
     assert np.array_equal(colony.paths[took_a, :3], np.tile(route_a, (took_a.sum(), 1)))
     assert np.array_equal(colony.paths[~took_a, :3], np.tile(route_b, ((~took_a).sum(), 1)))
     assert lengths[best] == 2.0 and colony.best_path.tolist() == list(route_a)
-
-
-@pytest.mark.parametrize(("beta", "q0"), [(0.0, 0.0), (0.0, 0.4), (2.2, 0.0)])
-def test_walks_with_zero_eta_moves_equal_the_replica_also_at_beta_zero(beta, q0):
-    """A random 12 % of the moves get η = 0 (log η = −inf) on a 9 x 11 maze: the walks, with
-    β = 0 as well (where 0·(−inf) is NaN), equal the replica's draw for draw (which never forms
-    β·log η for such a move), no ant steps along an η = 0 move, and most ants arrive.
-
-    Written against a mutation-run survivor of planners/antwalk.py.
-    """
-    from dmeda_ctrl.planners.antwalk import Colony
-
-    grid = _maze((9, 11), 4, 0.3)
-    start, goal = grid.n_cells - 1, 0
-    colony = Colony(grid, start, goal, "goal", 0.1, 40, 1.0)
-    gen = np.random.default_rng(11)
-    colony.tau[:] = gen.uniform(0.2, 3.0, colony.tau.shape)
-    zero = gen.random(colony.log_eta.shape) < 0.12
-    colony.log_eta[zero] = -np.inf
-    for rng_seed in (200, 201):
-        seed = int(np.random.default_rng(rng_seed).integers(0, 2**31 - 1))
-        want, _ = _replica(
-            grid.neighbours, grid.step_cost, colony.tau, colony.log_eta, 1.3, beta, q0, start, goal, 40, seed
-        )
-        colony.walk(40, 1.3, beta, q0, np.random.default_rng(rng_seed))
-        arrived = 0
-        for a, (path, steps, length) in enumerate(want):
-            got_path, got_dirs, got_length = colony.ant(a)
-            assert got_path.tolist() == path and got_dirs[: len(steps)].tolist() == steps
-            assert got_length == length
-            assert not zero[path[:-1], steps].any()
-            arrived += bool(path)
-        assert arrived >= 30
-
-
-# --- Colony.improve's guard (if cells is None) ---
-def test_a_shortcut_of_any_legal_walk_rasterises():
-    """The invariant behind ``Colony.improve``'s guard ``if cells is None: return length``:
-    the shortcut of a legal cell path keeps only waypoints it saw by line of sight, so the
-    segments always rasterise.  Random legal walks (what an ant leaves, loops included) on
-    random 2-D and 3-D maps, three look-aheads: never None, and the result is a legal path
-    between the same ends.
-
-    Written against a mutation-run survivor of planners/antwalk.py.
-    """
-    from dmeda_ctrl.planners.postprocess import rasterize, shortcut
-
-    rng = np.random.default_rng(5)
-    checked = 0
-    for trial in range(90):
-        shape = (
-            (int(rng.integers(3, 8)),) * 3
-            if trial % 3 == 0
-            else tuple(int(v) for v in rng.integers(5, 30, 2))
-        )
-        grid = grid_map(rng.random(shape) < rng.uniform(0.05, 0.4))
-        free = np.flatnonzero(~grid.blocked.reshape(-1))
-        if free.size < 2:
-            continue
-        for _ in range(5):
-            path = [int(rng.choice(free))]
-            for _ in range(int(rng.integers(2, 80))):
-                nb = grid.neighbours[path[-1]]
-                nb = nb[nb >= 0]
-                if nb.size == 0:
-                    break
-                path.append(int(rng.choice(nb)))
-            if len(path) < 2:
-                continue
-            for lookahead in (1, 3, 12):
-                cells = rasterize(grid, shortcut(grid, np.array(path), lookahead))
-                assert cells is not None
-                assert cells[0] == path[0] and cells[-1] == path[-1]
-                steps = [set(grid.neighbours[a][grid.neighbours[a] >= 0].tolist()) for a in cells[:-1]]
-                assert all(b in s for b, s in zip(cells[1:], steps))
-                checked += 1
-    assert checked > 1000
 
 
 # -- Pheromone updates, exact values ---------------------------------------------------------------

@@ -50,3 +50,47 @@ def test_shortcut_and_rasterize_never_lengthen_2d_paths():
             sum(octile_distance(a, b) for a, b in zip(wc[:-1], wc[1:]))
         )
     assert solved >= 8  # the property was checked on most of the maps (9 of 10 are connected)
+
+
+# --- Colony.improve's guard (if cells is None) ---
+def test_a_shortcut_of_any_legal_walk_rasterises():
+    """The invariant behind ``Colony.improve``'s guard ``if cells is None: return length``:
+    the shortcut of a legal cell path keeps only waypoints it saw by line of sight, so the
+    segments always rasterise.  Random legal walks (what an ant leaves, loops included) on
+    random 2-D and 3-D maps, three look-aheads: never None, and the result is a legal path
+    between the same ends.
+
+    Written against a mutation-run survivor of planners/antwalk.py.
+    """
+    from dmeda_ctrl.planners.postprocess import rasterize, shortcut
+
+    rng = np.random.default_rng(5)
+    checked = 0
+    for trial in range(90):
+        shape = (
+            (int(rng.integers(3, 8)),) * 3
+            if trial % 3 == 0
+            else tuple(int(v) for v in rng.integers(5, 30, 2))
+        )
+        grid = grid_map(rng.random(shape) < rng.uniform(0.05, 0.4))
+        free = np.flatnonzero(~grid.blocked.reshape(-1))
+        if free.size < 2:
+            continue
+        for _ in range(5):
+            path = [int(rng.choice(free))]
+            for _ in range(int(rng.integers(2, 80))):
+                nb = grid.neighbours[path[-1]]
+                nb = nb[nb >= 0]
+                if nb.size == 0:
+                    break
+                path.append(int(rng.choice(nb)))
+            if len(path) < 2:
+                continue
+            for lookahead in (1, 3, 12):
+                cells = rasterize(grid, shortcut(grid, np.array(path), lookahead))
+                assert cells is not None
+                assert cells[0] == path[0] and cells[-1] == path[-1]
+                steps = [set(grid.neighbours[a][grid.neighbours[a] >= 0].tolist()) for a in cells[:-1]]
+                assert all(b in s for b, s in zip(cells[1:], steps))
+                checked += 1
+    assert checked > 1000
