@@ -61,11 +61,16 @@ def test_terminate_request_stops_both_loops_alike(monkeypatch, env):
     assert res.outputs["m.counter"][-1] == 10 and res.outputs["m.counter"][25] == 6
 
 
+@pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("sequence", [(), ("ft2", "ft1", "vdp")])
-def test_compiled_gauss_seidel_equals_the_python_loop_bitwise(monkeypatch, sequence):
-    """Gauss–Seidel (each block's inputs set just before its step), in both sequences."""
-    fast = _chain(order="gauss-seidel", sequence=sequence)
+def test_compiled_gauss_seidel_equals_the_python_loop_bitwise(monkeypatch, sequence, threads):
+    """Gauss–Seidel (each block's inputs set just before its step), in both sequences, on one
+    thread and on two: the sequence vdp, ft1, ft2 is three waves of one block (no pool), the
+    sequence ft2, ft1, vdp one wave of three (each reads only later blocks: the pulls first,
+    then the steps on the compiled threads), against the Python loop on one thread."""
+    fast = _chain(order="gauss-seidel", sequence=sequence, threads=threads)
     assert fast.meta["loop"] == "compiled"
+    assert fast.meta["threads"] == (threads if sequence else 1)
     monkeypatch.setenv("DMEDA_FMU_COMPILED_LOOP", "0")
     _same(fast, _chain(order="gauss-seidel", sequence=sequence))
 
