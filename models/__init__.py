@@ -27,6 +27,8 @@ velocity     pluggable velocity-controller interface and registry
 baselines    the paper's baselines PSO-GA-PID, ACO-NN, GA-SMC
 dme_da       DME-DA dynamic (velocity) controller with ESO compensation (paper Eq. 13)
 tracking_loop  plant + ESO + controllers assembled into named CasADi Functions (closed_loop)
+tracking_loop_layouts  the closed loop's parameter/output layouts, delayed channels, ClosedLoopOptions
+tracking_loop_graph  the closed loop's signal flow as CasADi Functions, the Padé delay model
 simulation   compiled fixed-step RK4 and CVODES simulation, SimulationResult
 fixed_step   the cached compiled chunk simulator (states and outputs recorded per step)
 monitor      the divergence / validity monitor of every simulation path

@@ -17,7 +17,7 @@ from dmeda_ctrl.models.disturbance import acceleration
 from dmeda_ctrl.models.plant import plant_model
 from dmeda_ctrl.models.reference import circle_reference, line_reference
 from dmeda_ctrl.models.simulation import simulate
-from dmeda_ctrl.models.tracking_loop import CLOSED_LOOP_OUTPUTS, ClosedLoopOptions, closed_loop, pade_delay
+from dmeda_ctrl.models.tracking_loop import CLOSED_LOOP_OUTPUTS, ClosedLoopOptions, closed_loop
 from dmeda_ctrl.models.velocity import velocity_controller_model
 
 # ---------------------------------------------------------------- plant vs plain NumPy (d = 0 closed form)
@@ -89,27 +89,6 @@ def test_outputs_give_true_disturbance_and_commands(paper_loop):
     np.testing.assert_allclose(np.asarray(out["xt"]).ravel(), xt, rtol=1e-12)
     np.testing.assert_allclose(np.asarray(out["tau"]).ravel(), np.asarray(out["tau_applied"]).ravel())
     assert float(out["e"][1]) == pytest.approx(-0.2)
-
-
-def test_pade_delay_frequency_response():
-    T = 0.1
-    for order in (1, 2):
-        tau, xd = ca.SX.sym("tau", 2), ca.SX.sym("xd", 2 * order)
-        y, xdot = pade_delay(tau, xd, T, order)
-        A, B = (np.asarray(ca.evalf(ca.jacobian(xdot, v))) for v in (xd, tau))
-        C, D = (np.asarray(ca.evalf(ca.jacobian(y, v))) for v in (xd, tau))
-        for w in (0.0, 3.0, 20.0):
-            G = C @ np.linalg.solve(1j * w * np.eye(2 * order) - A, B) + D
-            s = 1j * w * T
-            exact = (
-                (1 - s / 2) / (1 + s / 2)
-                if order == 1
-                else (1 - s / 2 + s * s / 12) / (1 + s / 2 + s * s / 12)
-            )
-            np.testing.assert_allclose(np.diag(G), [exact, exact], rtol=1e-10, atol=1e-12)
-            assert abs(G[0, 1]) < 1e-12
-    loop = closed_loop(reference="line", options=ClosedLoopOptions(delay=0.1))
-    assert loop.n_states == loop.n_core + 4 and loop.state_names[-1] == "delay_tau_l_2"
 
 
 def test_options_validation():
@@ -411,25 +390,6 @@ def test_defaults_of_rhs_and_delayed_output_are_t0_and_p0():
     assert not np.allclose(loop.delayed_output(x, 3.0), loop.delayed_output(x))
     assert loop.t0 == 0.0 and loop.output_layout is CLOSED_LOOP_OUTPUTS
     assert loop.state_index("delay_tau_l_2") == 12 and loop.state_index("z2_v") == 7
-
-
-def test_options_accept_each_valid_value_and_refuse_others():
-    """Written against a mutation-run survivor of models/tracking_loop.py."""
-    for order in (1, 2):
-        assert ClosedLoopOptions(pade_order=order).pade_order == order
-    for order in (0, 3):
-        with pytest.raises(ModelError, match=f"pade_order must be 1 or 2, got {order}"):
-            ClosedLoopOptions(pade_order=order)
-    assert ClosedLoopOptions(delay_signal="command").delay_signal == "command"
-    with pytest.raises(ModelError, match="delay_signal must be 'torque' or 'command', got 'speed'"):
-        ClosedLoopOptions(delay_signal="speed")
-    assert ClosedLoopOptions(eso_input="applied").eso_input == "applied"
-    with pytest.raises(ModelError, match="use_eso must be True or False, got 1"):
-        ClosedLoopOptions(use_eso=1)
-    assert ClosedLoopOptions(use_eso=False).use_eso is False
-    assert ClosedLoopOptions(torque_limit=3).torque_limit == 3.0
-    with pytest.raises(ModelError, match="options must be ClosedLoopOptions, got dict"):
-        closed_loop(options={"delay": 0.1})
 
 
 def test_disturbance_and_reference_arguments():
