@@ -3,6 +3,8 @@
 Modules
 -------
 linearisation  exact CasADi linearisation of named Functions -> control.StateSpace
+linearisation_result  its results: LinearisationResult, TimeVaryingLinearisation
+linearisation_jacobians  exact Jacobians of named Functions, central-difference check
 error_models   tracking-error LTI models (kinematic loop; full loop with velocity dynamics + ESO)
 stability_analysis  eigenvalues, damping, time scales, Lyapunov certificate
 loop_channels  one loop broken at one input: L, S, T, margins, peaks, bandwidths
@@ -33,7 +35,7 @@ _EXPORTS = {
     "linearise": "linearisation",
     "linearise_function": "linearisation",
     "linearise_along": "linearisation",
-    "LinearisationResult": "linearisation",
+    "LinearisationResult": "linearisation_result",
     "kinematic_error_model": "error_models",
     "tracking_error_model": "error_models",
     "StabilityResult": "stability_analysis",

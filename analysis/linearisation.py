@@ -31,7 +31,6 @@ Example
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -39,6 +38,16 @@ import numpy as np
 
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.layouts import Layout
+
+from .linearisation_jacobians import (
+    _io_names,
+    _jacobian_function,
+    _numeric_point,
+    _resolve_output,
+    finite_difference_jacobians,
+    function_jacobians,
+)
+from .linearisation_result import LinearisationResult, TimeVaryingLinearisation, _freeze
 
 __all__ = [
     "LinearisationResult",
@@ -52,215 +61,6 @@ __all__ = [
 ]
 
 
-def _freeze(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
-
-
-@dataclass(frozen=True)
-class LinearisationResult:
-    """Linear model ``ẋ = A δx + B δu``, ``y = C δx + D δu`` about an operating point.
-
-    Attributes
-    ----------
-    A, B, C, D : numpy.ndarray
-        State-space matrices (read-only).
-    point : dict
-        The operating point: every input of the Function by name (numpy arrays).
-    state_names, input_names, output_names : tuple of str
-        Signal names (used by :meth:`to_statespace`).
-    function_name : str
-        Name of the linearised :class:`casadi.Function`.
-    residual : numpy.ndarray
-        ``f`` evaluated at the point (zero at an equilibrium; along a trajectory it is the
-        nominal motion).
-
-    See Also
-    --------
-    linearise_function : Builds it.
-    linearise : The same as a python-control ``StateSpace``.
-
-    Examples
-    --------
-    >>> from dmeda_ctrl.analysis.linearisation import linearise_function
-    >>> from dmeda_ctrl.models.plant import plant_model
-    >>> plant = plant_model()
-    >>> point = {"x": [0, 0, 0, 0.5, 0], "u": [0, 0], "p": plant.p0, "w": [0] * 5}
-    >>> lin = linearise_function(plant, point, states="x", inputs=("u",))
-    >>> lin.A.shape, lin.input_names
-    ((5, 5), ('tau_r', 'tau_l'))
-    >>> lin.to_statespace().nstates
-    5
-    """
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-    point: dict[str, np.ndarray]
-    state_names: tuple[str, ...]
-    input_names: tuple[str, ...]
-    output_names: tuple[str, ...]
-    function_name: str = ""
-    residual: np.ndarray = field(default_factory=lambda: _freeze(np.zeros(0)))
-
-    @property
-    def n_states(self) -> int:
-        """Number of states."""
-        return self.A.shape[0]
-
-    @property
-    def eigenvalues(self) -> np.ndarray:
-        """Eigenvalues of A (sorted by real part, then imaginary part)."""
-        ev = np.linalg.eigvals(self.A) if self.A.size else np.zeros(0, complex)
-        return ev[np.lexsort((ev.imag, ev.real))]
-
-    def to_statespace(self) -> Any:
-        """The model as a :class:`control.StateSpace` with named states, inputs, outputs.
-
-        Returns
-        -------
-        control.StateSpace
-            Signal names from :attr:`state_names` etc. (the model's layouts when a model
-            object was linearised).
-        """
-        import control
-
-        return control.ss(
-            self.A,
-            self.B,
-            self.C,
-            self.D,
-            states=list(self.state_names),
-            inputs=list(self.input_names),
-            outputs=list(self.output_names),
-            name=self.function_name or None,
-        )
-
-    def submodel(
-        self, inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None
-    ) -> LinearisationResult:
-        """Keep only the named inputs / outputs (states are kept).
-
-        Parameters
-        ----------
-        inputs, outputs : sequence of str, optional
-            Names to keep (default: all).
-
-        Returns
-        -------
-        LinearisationResult
-            The same point with fewer columns of B/D and rows of C/D.
-        """
-        iin = _indices(self.input_names, inputs, "input")
-        iout = _indices(self.output_names, outputs, "output")
-        return LinearisationResult(
-            A=self.A,
-            B=_freeze(self.B[:, iin]),
-            C=_freeze(self.C[iout, :]),
-            D=_freeze(self.D[np.ix_(iout, iin)]),
-            point=self.point,
-            state_names=self.state_names,
-            input_names=tuple(self.input_names[i] for i in iin),
-            output_names=tuple(self.output_names[i] for i in iout),
-            function_name=self.function_name,
-            residual=self.residual,
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form (for JSON).
-
-        Returns
-        -------
-        dict
-            The matrices as lists, the names and the operating point (JSON-ready).
-        """
-        return {
-            "function": self.function_name,
-            "A": self.A,
-            "B": self.B,
-            "C": self.C,
-            "D": self.D,
-            "states": list(self.state_names),
-            "inputs": list(self.input_names),
-            "outputs": list(self.output_names),
-            "eigenvalues": self.eigenvalues,
-            "point": dict(self.point.items()),
-        }
-
-
-def _indices(names: Sequence[str], wanted: Sequence[str] | None, kind: str) -> list[int]:
-    if wanted is None:
-        return list(range(len(names)))
-    out = []
-    for w in wanted:
-        if w not in names:
-            raise AnalysisError(f"unknown {kind} {w!r}; available: {', '.join(names)}")
-        out.append(list(names).index(w))
-    return out
-
-
-@dataclass(frozen=True)
-class TimeVaryingLinearisation:
-    """Linearisations sampled along a trajectory.
-
-    Attributes
-    ----------
-    t : numpy.ndarray
-        Sample times.
-    models : tuple of LinearisationResult
-        One linear model per sample.
-    """
-
-    t: np.ndarray
-    models: tuple[LinearisationResult, ...]
-
-    @property
-    def A(self) -> np.ndarray:
-        """Stack of A matrices, shape (len(t), n, n)."""
-        return np.stack([m.A for m in self.models])
-
-    @property
-    def B(self) -> np.ndarray:
-        """Stack of B matrices, shape (len(t), n, m)."""
-        return np.stack([m.B for m in self.models])
-
-    def max_variation(self) -> float:
-        """Largest entry-wise deviation of A and B from their first sample.
-
-        Returns
-        -------
-        float
-            0 for a time-invariant linearisation; compare with the size of A and B.
-        """
-        dA = np.abs(self.A - self.A[0]).max(initial=0.0)
-        dB = np.abs(self.B - self.B[0]).max(initial=0.0)
-        return float(max(dA, dB))
-
-    def is_time_invariant(self, tol: float = 1e-9) -> bool:
-        """True when A and B are constant along the trajectory (relative to their size).
-
-        Parameters
-        ----------
-        tol : float
-            Relative tolerance.
-
-        Returns
-        -------
-        bool
-            When True, one LTI model describes the whole trajectory.
-        """
-        scale = max(1.0, float(np.abs(self.A[0]).max(initial=0.0)), float(np.abs(self.B[0]).max(initial=0.0)))
-        return self.max_variation() <= tol * scale
-
-
-def _io_names(function: ca.Function, kind: str) -> list[str]:
-    n = function.n_in() if kind == "in" else function.n_out()
-    get = function.name_in if kind == "in" else function.name_out
-    return [get(i) for i in range(n)]
-
-
 def _signal_names(given: Sequence[str] | None, base: str, n: int, what: str) -> tuple[str, ...]:
     if given is None:
         return tuple(f"{base}[{i}]" for i in range(n)) if n > 1 else (base,)
@@ -268,70 +68,6 @@ def _signal_names(given: Sequence[str] | None, base: str, n: int, what: str) -> 
     if len(names) != n:
         raise AnalysisError(f"{what} has {n} entries but {len(names)} names were given")
     return names
-
-
-def _numeric_point(function: ca.Function, point: Mapping[str, Any]) -> dict[str, np.ndarray]:
-    names = _io_names(function, "in")
-    unknown = [k for k in point if k not in names]
-    if unknown:
-        raise AnalysisError(
-            f"{function.name()}: unknown input(s) {unknown} in the operating point; inputs are {names}"
-        )
-    missing = [k for k in names if k not in point]
-    if missing:
-        raise AnalysisError(f"{function.name()}: operating point misses input(s) {missing}")
-    out = {}
-    for i, name in enumerate(names):
-        val = np.asarray(point[name], dtype=float).ravel()
-        if val.size != function.numel_in(i):
-            raise AnalysisError(
-                f"{function.name()}: input {name!r} needs {function.numel_in(i)} values, got {val.size}"
-            )
-        if not np.all(np.isfinite(val)):
-            raise AnalysisError(f"{function.name()}: input {name!r} of the operating point is not finite")
-        out[name] = _freeze(val)
-    return out
-
-
-def _resolve_output(function: ca.Function, derivative: str | None) -> str:
-    outs = _io_names(function, "out")
-    if derivative is None:
-        return outs[0]
-    if derivative not in outs:
-        raise AnalysisError(f"{function.name()}: no output {derivative!r}; outputs are {outs}")
-    return derivative
-
-
-def _jacobian_function(
-    function: ca.Function,
-    states: str,
-    inputs: Sequence[str],
-    derivative: str,
-    outputs: str | ca.Function | None,
-) -> ca.Function:
-    names = _io_names(function, "in")
-    syms = {n: ca.MX.sym(n, function.size_in(i)) for i, n in enumerate(names)}
-    res = function.call(syms)
-    xdot = ca.vec(res[derivative])
-    x = ca.vec(syms[states])
-    u = ca.vertcat(*[ca.vec(syms[n]) for n in inputs]) if inputs else ca.MX(0, 1)
-    if outputs is None:
-        y = x
-    elif isinstance(outputs, ca.Function):
-        out_in = _io_names(outputs, "in")
-        missing = [n for n in out_in if n not in syms]
-        if missing:
-            raise AnalysisError(
-                f"output Function {outputs.name()!r} needs inputs {missing} "
-                f"that {function.name()!r} does not have"
-            )
-        y = ca.vec(ca.vertcat(*[ca.vec(v) for v in outputs.call({n: syms[n] for n in out_in}).values()]))
-    else:
-        y = ca.vec(res[_resolve_output(function, outputs)])
-    jac = [ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(y, x), ca.jacobian(y, u), xdot]
-    return ca.Function(
-        f"{function.name()}_jacobians", [syms[n] for n in names], jac, names, ["A", "B", "C", "D", "f"]
-    )
 
 
 def model_function(model: Any) -> tuple[ca.Function, dict[str, Layout]]:
@@ -647,106 +383,3 @@ def linearise_along(
         raise AnalysisError("linearise_along: sample times must be finite")
     models = tuple(linearise_function(function, point_at(float(tk)), **kwargs) for tk in times)
     return TimeVaryingLinearisation(t=_freeze(times), models=models)
-
-
-def finite_difference_jacobians(
-    function: ca.Function,
-    point: Mapping[str, Any],
-    states: str = "x",
-    inputs: Sequence[str] | str = ("u",),
-    derivative: str | None = None,
-    step: float = 1e-6,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Central finite-difference A and B of *function* at *point* (independent check).
-
-    Parameters
-    ----------
-    function : casadi.Function
-        The model.
-    point : mapping
-        Value of every input by name.
-    states : str
-        State input.
-    inputs : str or sequence of str
-        Inputs of the linear model.
-    derivative : str, optional
-        Output that is ẋ (default: the first).
-    step : float
-        Relative difference step.
-
-    Returns
-    -------
-    (A, B) : tuple of numpy.ndarray
-        ``∂f/∂x`` (n×n) and ``∂f/∂u`` (n×m), accurate to about the square of the step.
-
-    See Also
-    --------
-    linearise_function : The exact Jacobians it checks.
-    """
-    inputs = (inputs,) if isinstance(inputs, str) else tuple(inputs)
-    num = {k: np.array(v) for k, v in _numeric_point(function, point).items()}
-    derivative = _resolve_output(function, derivative)
-
-    def f(values: dict[str, np.ndarray]) -> np.ndarray:
-        return np.asarray(
-            function.call({k: ca.DM(v) for k, v in values.items()})[derivative], dtype=float
-        ).ravel()
-
-    def jac(name: str) -> np.ndarray:
-        base = num[name]
-        cols = []
-        for i in range(base.size):
-            h = step * max(1.0, abs(base[i]))  # relative step (absolute near 0): x ± h keeps its digits
-            plus, minus = dict(num), dict(num)
-            plus[name] = base.copy()
-            minus[name] = base.copy()
-            plus[name][i] += h
-            minus[name][i] -= h
-            cols.append((f(plus) - f(minus)) / (2 * h))
-        return np.column_stack(cols) if cols else np.zeros((f(num).size, 0))
-
-    A = jac(states)
-    B = np.hstack([jac(n) for n in inputs]) if inputs else np.zeros((A.shape[0], 0))
-    return A, B
-
-
-def function_jacobians(
-    function: ca.Function, point: Mapping[str, Any], output: str, wrt: Sequence[str]
-) -> dict[str, np.ndarray]:
-    """Exact Jacobians of one output of *function* with respect to several inputs.
-
-    Parameters
-    ----------
-    function : casadi.Function
-        Any named Function (e.g. a static controller ``tau = k(y, vc, z)``).
-    point : mapping
-        Value of every input by name.
-    output : str
-        Name of the output to differentiate.
-    wrt : sequence of str
-        Input names.
-
-    Returns
-    -------
-    dict
-        ``{"value": output at the point, name: d output / d name, ...}`` (2-D arrays).
-    """
-    names = _io_names(function, "in")
-    for n in wrt:
-        if n not in names:
-            raise AnalysisError(f"{function.name()}: no input {n!r}; inputs are {names}")
-    output = _resolve_output(function, output)
-    num = _numeric_point(function, point)
-    syms = {n: ca.MX.sym(n, function.size_in(i)) for i, n in enumerate(names)}
-    y = ca.vec(function.call(syms)[output])
-    jac = ca.Function(
-        f"{function.name()}_output_jacobians",
-        [syms[n] for n in names],
-        [y] + [ca.jacobian(y, ca.vec(syms[n])) for n in wrt],
-    )
-    res = jac(*[ca.DM(num[n]) for n in names])
-    vals: list[Any] = list(res) if isinstance(res, (list, tuple)) else [res]
-    out: dict[str, np.ndarray] = {"value": np.asarray(vals[0], dtype=float).ravel()}
-    for n, v in zip(wrt, vals[1:]):
-        out[n] = np.asarray(ca.densify(v), dtype=float).reshape(v.shape)
-    return out

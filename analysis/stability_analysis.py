@@ -1,6 +1,6 @@
 """Stability of linear(ised) models: eigenvalues, damping, time scales, Lyapunov check, margins.
 
-:func:`stability` takes a state matrix (or a :class:`~.linearisation.LinearisationResult`, a
+:func:`stability` takes a state matrix (or a :class:`~.linearisation_result.LinearisationResult`, a
 ``control.StateSpace`` such as :func:`~.linearisation.linearise` returns) and returns a :class:`StabilityResult` with, per eigenvalue
 λ = σ + jω_d: natural frequency |λ|, damping ratio −σ/|λ|, time constant −1/σ, and the
 verdict (``"stable"`` if every σ < −tol, ``"marginal"`` if the largest σ is within tol of

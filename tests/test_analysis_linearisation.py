@@ -195,6 +195,19 @@ def test_closed_loop_statespace_uses_layout_names():
     ]
 
 
+def test_moved_names_are_still_importable_from_linearisation():
+    """The result classes (``linearisation_result``) and the Jacobians (``linearisation_jacobians``)
+    moved to modules of their own; the imports from ``linearisation`` give the same objects."""
+    from dmeda_ctrl.analysis import linearisation, linearisation_jacobians, linearisation_result
+
+    assert LinearisationResult is linearisation_result.LinearisationResult
+    assert TimeVaryingLinearisation is linearisation_result.TimeVaryingLinearisation
+    assert finite_difference_jacobians is linearisation_jacobians.finite_difference_jacobians
+    assert function_jacobians is linearisation_jacobians.function_jacobians
+    moved = {*linearisation_result.__all__, *linearisation_jacobians.__all__}
+    assert moved <= set(linearisation.__all__)
+
+
 # -- From the mutation run of analysis/linearisation.py --------------------------------------------
 # Tests written against mutants of ``analysis/linearisation.py`` that survived (docs/testing.rst).
 #
@@ -218,20 +231,6 @@ def _point(x1: float = 0.0) -> dict[str, object]:
     return {"x": [0.3, x1], "u": 0.1, "p": P}
 
 
-def _result(a: float | np.ndarray, b: float | np.ndarray) -> LinearisationResult:
-    """A 1-state, 1-input result with the given A and B (no Function involved)."""
-    a, b = np.atleast_2d(a).astype(float), np.atleast_2d(b).astype(float)
-    return LinearisationResult(
-        A=a, B=b, C=np.eye(1), D=np.zeros((1, 1)), point={}, state_names=("s",), input_names=("i",),
-        output_names=("s",),
-    )  # fmt: skip
-
-
-def _along(a_values, b_values) -> TimeVaryingLinearisation:
-    models = tuple(_result(a, b) for a, b in zip(a_values, b_values))
-    return TimeVaryingLinearisation(t=np.arange(len(models), dtype=float), models=models)
-
-
 def test_toy_matches_its_closed_form():
     """Written against a mutation-run survivor of analysis/linearisation.py."""
     lin = linearise_function(_toy(), _point(0.2), states="x", inputs=("u",))
@@ -253,22 +252,6 @@ def test_result_arrays_are_read_only():
         lin.A[0, 0] = 1.0
 
 
-def test_default_residual_is_empty_and_a_stateless_model_has_no_eigenvalues():
-    """Kills ``np.zeros(0)`` -> ``zeros(1)`` in the residual default and in ``eigenvalues``.
-
-    Written against a mutation-run survivor of analysis/linearisation.py.
-    """
-    r = _result(1.0, 1.0)
-    assert r.residual.shape == (0,)
-    assert r.n_states == 1
-    empty = LinearisationResult(
-        A=np.zeros((0, 0)), B=np.zeros((0, 1)), C=np.zeros((0, 0)), D=np.zeros((0, 1)), point={},
-        state_names=(), input_names=("i",), output_names=(),
-    )  # fmt: skip
-    assert empty.eigenvalues.shape == (0,)
-    assert empty.n_states == 0
-
-
 def test_statespace_is_named_after_the_function_and_to_dict_holds_the_model():
     """Kills ``function_name or None`` -> ``and`` and ``to_dict`` returning None.
 
@@ -284,37 +267,6 @@ def test_statespace_is_named_after_the_function_and_to_dict_holds_the_model():
     roots = np.roots([1.0, 0.5, P])
     np.testing.assert_allclose(np.sort_complex(d["eigenvalues"]), np.sort_complex(roots), rtol=1e-12)
     assert set(d["point"]) == {"x", "u", "p"}
-
-
-def test_max_variation_is_measured_from_the_first_sample():
-    """Kills ``A[0]``/``B[0]`` -> ``[1]`` and ``B - B[0]`` -> ``B + B[0]`` in ``max_variation``:
-    A = 0, 1, 2 with constant B = 3 varies by exactly 2, as does A = 5 with B = 0, 1, 2.
-
-    Written against a mutation-run survivor of analysis/linearisation.py.
-    """
-    assert _along([0.0, 1.0, 2.0], [3.0, 3.0, 3.0]).max_variation() == 2.0
-    assert _along([5.0, 5.0, 5.0], [0.0, 1.0, 2.0]).max_variation() == 2.0
-    assert _along([5.0, 5.0], [-3.0, -3.0]).max_variation() == 0.0
-
-
-def test_is_time_invariant_threshold_is_tol_times_the_first_sample_size():
-    """Kills the default tolerance 1e-9 changed, ``max(1.0, ...)`` -> ``max(2.0, ...)``, the scale
-    taken from the second sample, ``<=`` -> ``<`` and ``tol * scale`` -> ``tol / scale``.
-
-    Written against a mutation-run survivor of analysis/linearisation.py.
-    """
-    # default tol 1e-9 with scale 1 (entries <= 0.5): 1.5e-9 is too much, 0.5e-9 is not
-    assert not _along([0.5, 0.5 + 1.5e-9], [0.5, 0.5]).is_time_invariant()
-    assert _along([0.5, 0.5 + 0.5e-9], [0.5, 0.5]).is_time_invariant()
-    assert not _along([0.5, 0.5 + 1e-6], [0.5, 0.5]).is_time_invariant()
-    # scale = the first sample's largest entry (100), not the second's (1000)
-    assert not _along([100.0, 1000.0], [0.0, 0.0]).is_time_invariant(tol=5.0)
-    assert not _along([0.0, 0.0], [100.0, 1000.0]).is_time_invariant(tol=5.0)
-    assert _along([100.0, 1000.0], [0.0, 0.0]).is_time_invariant(tol=10.0)
-    # relative: 5e-8 on entries of 10 is within 1e-8 x 10
-    assert _along([10.0, 10.0 + 5e-8], [1.0, 1.0]).is_time_invariant(tol=1e-8)
-    # a constant trajectory is time-invariant even with tol = 0
-    assert _along([2.0, 2.0, 2.0], [1.0, 1.0, 1.0]).is_time_invariant(tol=0.0)
 
 
 def test_default_signal_names():
@@ -430,61 +382,6 @@ def test_linearise_equilibrium_tolerance_is_tol_times_the_point_size():
         linearise(_ode(), x0=[10.0, 5e-6], u0=[P * 10.0 / 2.0], p0=[P], tol=1e-8)
 
 
-def test_finite_difference_step_is_relative_to_the_point():
-    """Kills the default ``step=1e-6`` changed, ``step * max(1, |x|)`` -> ``/`` and
-    ``max(1.0, ...)`` -> ``max(2.0, ...)``: for ``ẋ = (x − c)³`` at ``x = c`` the central
-    difference is exactly ``h²`` (``((h³) − (−h³)) / 2h``), so it reads the step back:
-    ``h = 1e-6`` at ``c = 0`` and ``h = 1e-6 · 10`` at ``c = 10`` (rtol 1e-6).
-
-    Written against a mutation-run survivor of analysis/linearisation.py.
-    """
-    for c, h in ((0.0, 1e-6), (0.5, 1e-6), (10.0, 1e-5), (-10.0, 1e-5)):
-        x = ca.SX.sym("x")
-        cubic = ca.Function("cubic", [x], [(x - c) ** 3], ["x"], ["xdot"])
-        a, b = finite_difference_jacobians(cubic, {"x": c}, states="x", inputs=())
-        np.testing.assert_allclose(a, [[h * h]], rtol=1e-6)
-        assert b.shape == (1, 0)
-
-
-def test_finite_differences_perturb_one_entry_at_a_time_about_the_point():
-    """Kills ``plus[name] = base.copy()`` / ``minus[name] = base.copy()`` removed (the point
-    itself would be shifted by each step): for the bilinear ``ẋ = (x0 x1, x1 u)`` central
-    differences are exact up to rounding, so they equal the AD Jacobians to 1e-9.
-
-    Written against a mutation-run survivor of analysis/linearisation.py.
-    """
-    x, u = ca.SX.sym("x", 2), ca.SX.sym("u")
-    bilinear = ca.Function("bilinear", [x, u], [ca.vertcat(x[0] * x[1], x[1] * u)], ["x", "u"], ["xdot"])
-    point = {"x": [0.7, -1.3], "u": 2.5}
-    a, b = finite_difference_jacobians(bilinear, point, states="x", inputs="u")
-    np.testing.assert_allclose(a, [[-1.3, 0.7], [0.0, 2.5]], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(b, [[0.0], [-1.3]], rtol=0, atol=1e-9)
-    lin = linearise_function(bilinear, point, states="x", inputs=("u",))
-    np.testing.assert_allclose(a, lin.A, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(b, lin.B, rtol=0, atol=1e-9)
-
-
-def test_finite_differences_with_empty_inputs_have_empty_columns():
-    """Kills ``np.zeros((rows, 0))`` -> ``(rows, 1)`` for an input with no entries and for no
-    inputs, and the rows of the empty B taken from the states (``A.shape[1]``): B has one
-    row per entry of ẋ, like A, also when ẋ is not the state's size.
-
-    Written against a mutation-run survivor of analysis/linearisation.py.
-    """
-    x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 0)
-    g = ca.Function("g", [x, u, p], [ca.vertcat(x[0] * u, -x[1])], ["x", "u", "p"], ["xdot"])
-    point = {"x": [1.0, 2.0], "u": 3.0, "p": np.zeros(0)}
-    a, b = finite_difference_jacobians(g, point, states="x", inputs=("u", "p"))
-    np.testing.assert_allclose(a, [[3.0, 0.0], [0.0, -1.0]], atol=1e-9)
-    np.testing.assert_allclose(b, [[1.0], [0.0]], atol=1e-9)
-    a, b = finite_difference_jacobians(g, point, states="x", inputs="p")
-    assert b.shape == (2, 0)
-    h = ca.Function("h", [x, u], [x[0] + x[1]], ["x", "u"], ["xdot"])  # 1 output, 2 states
-    a, b = finite_difference_jacobians(h, {"x": [1.0, 2.0], "u": 0.0}, states="x", inputs=())
-    np.testing.assert_allclose(a, [[1.0, 1.0]], atol=1e-9)
-    assert b.shape == (1, 0)
-
-
 def test_linearise_along_rejects_non_finite_times():
     """Kills the finiteness check of the sample times removed.
 
@@ -495,22 +392,3 @@ def test_linearise_along_rejects_non_finite_times():
     tv = linearise_along(_toy(), [0.0, 1.0], lambda t: _point(0.1 * t), states="x", inputs=("u",))
     np.testing.assert_allclose(tv.A[1, 1, 1], -0.5 - 3 * 0.01, rtol=1e-12)
     assert not tv.is_time_invariant()
-
-
-def test_function_jacobians_closed_form():
-    """``function_jacobians`` (not used elsewhere in the map's tests): the value and the
-    Jacobians of ``(a0 b, a1 + b²)`` with respect to a and b, exact; unknown names are errors.
-
-    Written against a mutation-run survivor of analysis/linearisation.py.
-    """
-    a, b = ca.SX.sym("a", 2), ca.SX.sym("b")
-    k = ca.Function("k", [a, b], [ca.vertcat(a[0] * b, a[1] + b**2)], ["a", "b"], ["tau"])
-    out = function_jacobians(k, {"a": [2.0, -1.0], "b": 3.0}, "tau", ["a", "b"])
-    assert set(out) == {"value", "a", "b"}
-    np.testing.assert_allclose(out["value"], [6.0, 8.0], rtol=1e-14)
-    np.testing.assert_allclose(out["a"], [[3.0, 0.0], [0.0, 1.0]], rtol=1e-14)
-    np.testing.assert_allclose(out["b"], [[2.0], [6.0]], rtol=1e-14)
-    only_b = function_jacobians(k, {"a": [2.0, -1.0], "b": 3.0}, "tau", ["b"])
-    np.testing.assert_allclose(only_b["b"], [[2.0], [6.0]], rtol=1e-14)
-    with pytest.raises(AnalysisError, match="k: no input 'q'; inputs are"):
-        function_jacobians(k, {"a": [2.0, -1.0], "b": 3.0}, "tau", ["q"])
