@@ -39,26 +39,15 @@ import numpy as np
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.layouts import Layout
 
-from .linearisation_jacobians import (
-    _io_names,
-    _jacobian_function,
-    _numeric_point,
-    _resolve_output,
-    finite_difference_jacobians,
-    function_jacobians,
-)
-from .linearisation_result import LinearisationResult, TimeVaryingLinearisation, _freeze
+# the Jacobians and the result classes, importable from here as before (documented where defined)
+from .linearisation_jacobians import _io_names, _jacobian_function, _numeric_point, _resolve_output
+from .linearisation_jacobians import finite_difference_jacobians as finite_difference_jacobians
+from .linearisation_jacobians import function_jacobians as function_jacobians
+from .linearisation_result import LinearisationResult as LinearisationResult
+from .linearisation_result import TimeVaryingLinearisation as TimeVaryingLinearisation
+from .linearisation_result import _freeze
 
-__all__ = [
-    "LinearisationResult",
-    "TimeVaryingLinearisation",
-    "linearise",
-    "linearise_function",
-    "model_function",
-    "linearise_along",
-    "finite_difference_jacobians",
-    "function_jacobians",
-]
+__all__ = ["linearise", "linearise_function", "model_function", "linearise_along"]
 
 
 def _signal_names(given: Sequence[str] | None, base: str, n: int, what: str) -> tuple[str, ...]:

@@ -11,7 +11,7 @@ Chunk
     *records* sample k of every step: the state ``x_k`` (with a
     shift-register delay: the core states, and the delayed value applied during step k) and
     every closed-loop output at ``(x_k, t_k)``, one record output per group of
-    :data:`~.tracking_loop.CLOSED_LOOP_OUTPUTS` — except the groups that are copies of
+    :data:`~.tracking_loop_layouts.CLOSED_LOOP_OUTPUTS` — except the groups that are copies of
     recorded values (the ESO estimate ``z2`` is a state; the applied torque equals the
     commanded one, or the shift register's applied value) or that no result uses (``dvc``);
     :meth:`FixedStepSimulator.signals` adds those as views.  The step itself has two
@@ -254,7 +254,7 @@ class FixedStepSimulator:
     @property
     def groups(self) -> tuple[tuple[str, int], ...]:
         """Record groups in chunk-output order: ``states``, ``applied`` (shift register only),
-        then every group of :data:`~.tracking_loop.CLOSED_LOOP_OUTPUTS`, with their sizes."""
+        then every group of :data:`~.tracking_loop_layouts.CLOSED_LOOP_OUTPUTS`, with their sizes."""
         head = [("states", self.n_record)] + ([("applied", self.delay_width)] if self.delay_width else [])
         sizes = {g: hi - lo for g, (lo, hi) in CLOSED_LOOP_OUTPUTS.groups.items()}
         return tuple(head + [(g, sizes[g]) for g in self.outputs])
@@ -270,7 +270,7 @@ class FixedStepSimulator:
         Returns
         -------
         dict
-            Every group of :data:`~.tracking_loop.CLOSED_LOOP_OUTPUTS` except ``dvc``, plus
+            Every group of :data:`~.tracking_loop_layouts.CLOSED_LOOP_OUTPUTS` except ``dvc``, plus
             ``states`` (and ``applied``).
         """
         out = dict(record)

@@ -459,7 +459,7 @@ def record_result(
     times : ndarray (N,)
         Sample times.
     record : dict
-        ``states`` and every output group of :data:`~.tracking_loop.CLOSED_LOOP_OUTPUTS`
+        ``states`` and every output group of :data:`~.tracking_loop_layouts.CLOSED_LOOP_OUTPUTS`
         (arrays (N, size); :func:`~.fixed_step.integrate`).
     meta : dict
         Run metadata.

@@ -49,33 +49,22 @@ from .disturbance import DisturbanceProfile, DisturbanceSpec, disturbance_from_s
 from .dme_da import dme_da_controller
 from .plant import plant_model
 from .reference import Reference, circle_reference, reference_from_spec
-from .tracking_loop_graph import _loop_functions, _signal_graph, pade_delay
-from .tracking_loop_layouts import (
-    CLOSED_LOOP_OUTPUTS,
-    DELAYED_SIGNALS,
-    ESO_PARAM_NAMES,
-    ESO_PARAMETERS,
-    KINEMATIC_PARAM_NAMES,
-    KINEMATIC_PARAMETERS,
-    OUTPUT_NAMES,
-    ClosedLoopOptions,
-    _layouts,
-)
+from .tracking_loop_graph import _loop_functions, _signal_graph
+from .tracking_loop_graph import pade_delay as pade_delay  # importable from here as before
+from .tracking_loop_layouts import CLOSED_LOOP_OUTPUTS as CLOSED_LOOP_OUTPUTS
+from .tracking_loop_layouts import DELAYED_SIGNALS as DELAYED_SIGNALS
+from .tracking_loop_layouts import ESO_PARAM_NAMES as ESO_PARAM_NAMES
+from .tracking_loop_layouts import ESO_PARAMETERS as ESO_PARAMETERS
+from .tracking_loop_layouts import KINEMATIC_PARAM_NAMES as KINEMATIC_PARAM_NAMES
+from .tracking_loop_layouts import KINEMATIC_PARAMETERS as KINEMATIC_PARAMETERS
+from .tracking_loop_layouts import OUTPUT_NAMES as OUTPUT_NAMES
+from .tracking_loop_layouts import ClosedLoopOptions as ClosedLoopOptions
+from .tracking_loop_layouts import _layouts
 from .velocity import VelocityControllerModel, get_velocity_controller
 
-__all__ = [
-    "ClosedLoopOptions",
-    "ClosedLoop",
-    "closed_loop",
-    "KINEMATIC_PARAM_NAMES",
-    "ESO_PARAM_NAMES",
-    "KINEMATIC_PARAMETERS",
-    "ESO_PARAMETERS",
-    "CLOSED_LOOP_OUTPUTS",
-    "OUTPUT_NAMES",
-    "DELAYED_SIGNALS",
-    "pade_delay",
-]  # the layouts and options (.tracking_loop_layouts) and pade_delay (.tracking_loop_graph) re-exported
+# the layouts and options (.tracking_loop_layouts) and pade_delay (.tracking_loop_graph) are
+# importable from here as before; the API documents them where they are defined
+__all__ = ["ClosedLoop", "closed_loop"]
 
 
 @dataclass(frozen=True, eq=False)

@@ -197,15 +197,18 @@ def test_closed_loop_statespace_uses_layout_names():
 
 def test_moved_names_are_still_importable_from_linearisation():
     """The result classes (``linearisation_result``) and the Jacobians (``linearisation_jacobians``)
-    moved to modules of their own; the imports from ``linearisation`` give the same objects."""
+    moved to modules of their own; the imports from ``linearisation`` give the same objects, and
+    the API documents them once, where they are defined (not in ``linearisation.__all__``)."""
     from dmeda_ctrl.analysis import linearisation, linearisation_jacobians, linearisation_result
 
     assert LinearisationResult is linearisation_result.LinearisationResult
     assert TimeVaryingLinearisation is linearisation_result.TimeVaryingLinearisation
     assert finite_difference_jacobians is linearisation_jacobians.finite_difference_jacobians
     assert function_jacobians is linearisation_jacobians.function_jacobians
-    moved = {*linearisation_result.__all__, *linearisation_jacobians.__all__}
-    assert moved <= set(linearisation.__all__)
+    for module in (linearisation_result, linearisation_jacobians):
+        for name in module.__all__:
+            assert getattr(linearisation, name) is getattr(module, name), name
+            assert name not in linearisation.__all__, name
 
 
 # -- From the mutation run of analysis/linearisation.py --------------------------------------------
