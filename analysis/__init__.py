@@ -11,6 +11,7 @@ loop_channels  one loop broken at one input: L, S, T, margins, peaks, bandwidths
 model_loop     any closed loop (``--model``, the robot's too) at its operating point: margins
 loops          the robot's loop analysis: the common one plus its cut coordinates, friction note
 observer       ESO gain study (closed forms + python-control), recommendation
+observer_linear  its closed forms: gains, state space, transfer functions, bandwidth, ‖K S‖∞
 observer_sim   time-domain side of the study (square wave, friction limit cycle, noise)
 frequency      frequency responses and the report's figures
 report         the robot's report: the common loop report plus the robot's sections; demo stage

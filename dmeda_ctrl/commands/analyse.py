@@ -199,7 +199,7 @@ def _add_loop_parser(sub: Any) -> None:
 
 
 def _observer_gains(args: argparse.Namespace, config: Any):
-    from ..analysis.observer import eso_gains
+    from ..analysis.observer_linear import eso_gains
 
     base = config.eso
     alpha = base.alpha if args.alpha is None else args.alpha
@@ -341,7 +341,7 @@ def _kinematic(args: argparse.Namespace, config: Any) -> None:
 
 def _loop(args: argparse.Namespace, config: Any) -> None:
     from ..analysis.loops import loop_analysis
-    from ..analysis.observer import eso_gains
+    from ..analysis.observer_linear import eso_gains
     from ..analysis.report import eso_choice
 
     check_robot_options(args)
