@@ -6,7 +6,8 @@ linearisation  exact CasADi linearisation of named Functions -> control.StateSpa
 linearisation_result  its results: LinearisationResult, TimeVaryingLinearisation
 linearisation_jacobians  exact Jacobians of named Functions, central-difference check
 error_models   tracking-error LTI models (kinematic loop; full loop with velocity dynamics + ESO)
-stability_analysis  eigenvalues, damping, time scales, Lyapunov certificate
+stability_analysis  eigenvalues, damping, time scales, Lyapunov certificate, margins of a loop
+stability_analysis_margins  margin parts: MarginResult, infinite gain margin, RHP poles, delay margin
 loop_channels  one loop broken at one input: L, S, T, margins, peaks, bandwidths
 model_loop     any closed loop (``--model``, the robot's too) at its operating point: margins
 loops          the robot's loop analysis: the common one plus its cut coordinates, friction note
@@ -40,7 +41,7 @@ _EXPORTS = {
     "tracking_error_model": "error_models",
     "StabilityResult": "stability_analysis",
     "stability_margins": "stability_analysis",
-    "MarginResult": "stability_analysis",
+    "MarginResult": "stability_analysis_margins",
     "lyapunov_check": "stability_analysis",
     "stability": "stability_analysis",
     "loop_analysis": "loops",

@@ -186,7 +186,7 @@ def bode_figure(
         Figure title.
     margins : mapping, optional
         ``label -> {"gain_crossover_rad_s", "phase_margin_deg"}`` or ``label ->``
-        :class:`~.stability_analysis.MarginResult` (what :func:`~.stability_analysis.stability_margins`
+        :class:`~.stability_analysis_margins.MarginResult` (what :func:`~.stability_analysis.stability_margins`
         returns) or :class:`~.loops.ChannelLoop`: marks the gain crossover and the phase margin.
 
     Returns

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from .frequency import evaluate
-from .stability_analysis import delay_margin, finite_gain_margin, gain_margin_json
+from .stability_analysis_margins import delay_margin, finite_gain_margin, gain_margin_json
 
 __all__ = ["ChannelLoop", "channel_loop", "peak_gain", "rhp_pole_count"]
 

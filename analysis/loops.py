@@ -36,7 +36,8 @@ from dmeda_ctrl.options import require_finite
 
 from .loop_channels import ChannelLoop, channel_loop, peak_gain, rhp_pole_count
 from .model_loop import LoopCut, ModelLoopAnalysis, analyse_model_loop
-from .stability_analysis import StabilityResult, delay_margin
+from .stability_analysis import StabilityResult
+from .stability_analysis_margins import delay_margin
 
 __all__ = [
     "ChannelLoop",

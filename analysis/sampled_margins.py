@@ -19,7 +19,7 @@ from scipy.optimize import brentq
 
 from dmeda_ctrl.errors import AnalysisError
 
-from .stability_analysis import MARGIN_EPSW, finite_gain_margin
+from .stability_analysis_margins import MARGIN_EPSW, finite_gain_margin
 
 __all__ = ["zoh_matrices", "w_plane", "discrete_margins", "unit_circle_margins"]
 
@@ -89,7 +89,7 @@ def discrete_margins(L: Any) -> tuple[float, float, float, float, float]:
     Returns
     -------
     (float, float, float, float, float)
-        Gain margin (inf above :data:`~.stability_analysis.GAIN_MARGIN_INFINITE`; a phase crossover at
+        Gain margin (inf above :data:`~.stability_analysis_margins.GAIN_MARGIN_INFINITE`; a phase crossover at
         the Nyquist frequency, where ``L(−1) < 0``, counts), phase margin [deg], phase and
         gain crossovers [rad/s] (NaN if absent) and the delay margin [s] (the minimum of
         PM/ω over every gain crossover).
@@ -130,7 +130,7 @@ def unit_circle_margins(
     """Phase margin [deg] and gain crossover [rad/s] from a frequency response, by root finding.
 
     The independent check of the margins: ``|L(e^(jωT))| = 1`` bracketed on a log grid from
-    :data:`~.stability_analysis.MARGIN_EPSW` to π/T and solved by Brent's method; the phase margin is
+    :data:`~.stability_analysis_margins.MARGIN_EPSW` to π/T and solved by Brent's method; the phase margin is
     python-control's definition (``arg L mod 360 − 180``, the crossover of smallest |PM|).
 
     Parameters

@@ -273,7 +273,7 @@ class SamplingRow:
         dict
             The row's fields by name (JSON-ready).
         """
-        from .stability_analysis import gain_margin_json
+        from .stability_analysis_margins import gain_margin_json
 
         return {
             "method": self.method,

@@ -16,7 +16,7 @@ import dmeda_ctrl.analysis.loops as loops
 import dmeda_ctrl.analysis.model_loop as model_loop
 from dmeda_ctrl.analysis.linearisation import finite_difference_jacobians
 from dmeda_ctrl.analysis.loops import analytic_velocity_loop, loop_analysis
-from dmeda_ctrl.analysis.stability_analysis import GAIN_MARGIN_INFINITE, MARGIN_EPSW
+from dmeda_ctrl.analysis.stability_analysis_margins import GAIN_MARGIN_INFINITE, MARGIN_EPSW
 from dmeda_ctrl.cli import build_parser
 from dmeda_ctrl.config import (
     ESOGains,

@@ -18,7 +18,7 @@ from conftest import FIXTURES
 
 from dmeda_ctrl.analysis.linearisation import finite_difference_jacobians, linearise_function
 from dmeda_ctrl.analysis.model_loop import LoopCut, analyse_model_loop
-from dmeda_ctrl.analysis.stability_analysis import GAIN_MARGIN_INFINITE, MARGIN_EPSW
+from dmeda_ctrl.analysis.stability_analysis_margins import GAIN_MARGIN_INFINITE, MARGIN_EPSW
 from dmeda_ctrl.errors import AnalysisError
 from dmeda_ctrl.io import dumps_json
 from dmeda_ctrl.models.entry import resolve_model

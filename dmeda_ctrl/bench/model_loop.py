@@ -78,7 +78,7 @@ def _margin_diff(channels: Any, A: np.ndarray, B: np.ndarray, C: np.ndarray) -> 
     on each channel's full-order loop L_i = −e_iᵀC(sI − A − B P_i C)⁻¹B e_i."""
     import control
 
-    from dmeda_ctrl.analysis.stability_analysis import MARGIN_EPSW
+    from dmeda_ctrl.analysis.stability_analysis_margins import MARGIN_EPSW
 
     worst = 0.0
     for i, c in enumerate(channels):
