@@ -22,10 +22,10 @@ between chunks and after the run the workers take no CPU), so it costs some micr
 the tens of microseconds of waking a Python thread. A chunk whose worker has not begun it by
 the time the caller's own chunk is done (its CPU busy with other work) is run by the caller,
 so on a machine without free cores a step costs about what it costs on one thread. Each
-block's calls are those of one thread, in the same order: the same numbers. A call that fails ends its block's step, the
-other blocks of the phase complete theirs, the later phases do not run, and the first failure
-in sequence order is raised (two blocks stopping in one phase end the run at the step's start,
-as one thread does).
+block's calls are those of one thread, in the same order: the same numbers. A call that fails
+ends its block's step, the other blocks of the phase complete theirs, the later phases do not
+run, and the first failure in sequence order is raised (two blocks stopping in one phase end
+the run at the step's start, as one thread does).
 """
 
 from __future__ import annotations
@@ -192,7 +192,7 @@ class CompiledLoop:
         self.threads, self._pool = 1, None
         parallel = threads > 1 and max(len(w) for w in self.phases) > 1
         bounds = self._phased(adv) if parallel else None
-        if bounds is None:
+        if not parallel:
             self._serial(adv)
         self._keep = [ex, rec, adv]
         self._ex, self._rec, self._adv = (self._ops(x) for x in (ex, rec, adv))

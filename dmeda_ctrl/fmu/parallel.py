@@ -33,7 +33,7 @@ from typing import Any
 
 from .adapter import FMUStop
 
-__all__ = ["ParallelStepper", "waves", "thread_control"]
+__all__ = ["ParallelStepper", "waves", "thread_control", "several_stopped"]
 
 Advance = Callable[[int, float, float], None]
 Pull = Callable[[int, float], None]
@@ -199,12 +199,29 @@ class ParallelStepper:
         """
         rest, self._rest = self._rest, []
         if rest == [-1]:
-            raise FMUStop("several blocks stopped in one step", "terminate", t, "")
+            raise several_stopped(t)
         for w in rest:
             failed = self._wave(w, k, t, h)
             if failed:
                 exc = min(failed, key=lambda f: f[0])[1]
                 raise exc
+
+
+def several_stopped(t: float) -> FMUStop:
+    """The stop of a step in which more than one block stopped: it ends where it began.
+
+    Parameters
+    ----------
+    t : float
+        The step's start [s].
+
+    Returns
+    -------
+    FMUStop
+        A ``"terminate"`` stop at *t* naming no instance, to be raised (the step is not
+        completed, so the run ends at *t*).
+    """
+    return FMUStop("several blocks stopped in one step", "terminate", t, "")
 
 
 def sources_of(connections: Sequence[Any]) -> dict[str, set[str]]:

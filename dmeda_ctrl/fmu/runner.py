@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -25,7 +25,7 @@ from .cloop import CompiledLoop, compiled_loop
 from .csvstream import CSVStream
 from .events import MEIntegrator
 from .native import NativeBlock, SignalBlock
-from .parallel import ParallelStepper, sources_of
+from .parallel import ParallelStepper, several_stopped, sources_of
 from .plan import RunPlan, SystemParts, pull_send
 from .results import FiniteCheck, SystemResult, wall_check, write_columns
 from .stage import StagePart
@@ -273,15 +273,22 @@ def _stepper(
     return stepper
 
 
-def _rest(pre: list[Any], advance: list[Any], i: int) -> Callable[[int, float, float], None]:
-    """Advance the blocks after the *i*-th (the one that stopped) of the sequence."""
+def _advance_blocks(
+    pre: list[Any], advance: list[Any], blocks: Sequence[int]
+) -> Callable[[int, float, float], None]:
+    """Pull and advance the given blocks of the sequence, one after the other."""
 
     def rest(k: int, t: float, h: float) -> None:
-        for p, a in list(zip(pre, advance))[i + 1 :]:
-            p(k, t)
-            a(k, t, h)
+        for j in blocks:
+            pre[j](k, t)
+            advance[j](k, t, h)
 
     return rest
+
+
+def _rest(pre: list[Any], advance: list[Any], i: int) -> Callable[[int, float, float], None]:
+    """Advance the blocks after the *i*-th (the one that stopped) of the sequence."""
+    return _advance_blocks(pre, advance, range(i + 1, len(advance)))
 
 
 def _after_phase(
@@ -290,17 +297,14 @@ def _after_phase(
     """After the *i*-th block of the sequence stopped in a phase of the compiled threads, whose
     other blocks completed their step: the later phases' blocks advance (each in sequence
     order), unless a second block stopped in the phase, which ends the step where it began."""
+    if failed > 1:
+
+        def several(k: int, t: float, h: float) -> None:
+            raise several_stopped(t)
+
+        return several
     at = next(f for f, phase in enumerate(phases) if i in phase)
-    later = [j for phase in phases[at + 1 :] for j in phase]
-
-    def rest(k: int, t: float, h: float) -> None:
-        if failed > 1:
-            raise FMUStop("several blocks stopped in one step", "terminate", t, "")
-        for j in later:
-            pre[j](k, t)
-            advance[j](k, t, h)
-
-    return rest
+    return _advance_blocks(pre, advance, [j for phase in phases[at + 1 :] for j in phase])
 
 
 def _loop_compiled(

@@ -67,16 +67,21 @@ def oscillator_fmu(path: Path, internal_step: float) -> Path:
 _ORDERS = ("jacobi", "gauss-seidel")
 
 
+def _ring_connections(n: int) -> list[tuple[str, str]]:
+    """``o_{i+1}.y -> o_i.u`` around the ring."""
+    return [(f"o{(i + 1) % n}.y", f"o{i}.u") for i in range(n)]
+
+
 def _waves(n: int, order: str) -> list[list[str]]:
     """The ring's waves in *order* (Jacobi: one), by block name."""
     names = [f"o{i}" for i in range(n)]
-    sources = {f"o{i}": {f"o{(i + 1) % n}"} for i in range(n)}
+    sources = {target.split(".")[0]: {source.split(".")[0]} for source, target in _ring_connections(n)}
     return [[names[i] for i in w] for w in waves(names, sources, order == "gauss-seidel")]
 
 
 def _ring(path: Path, n: int, threads: int, order: str = "jacobi") -> System:
     blocks = [FMUBlock(f"o{i}", path) for i in range(n)]
-    conns = [(f"o{(i + 1) % n}.y", f"o{i}.u") for i in range(n)]
+    conns = _ring_connections(n)
     params = {f"o{i}.mu": 0.5 + 0.25 * i for i in range(n)}
     start = {f"o{i}.x": 1.0 + 0.1 * i for i in range(n)}
     return System(blocks, conns, params, start, options=SystemOptions(threads=threads, order=order))

@@ -301,9 +301,9 @@ static int cl_phase(cloop_pool *p, int f, int *fail_op, int *n_failed) {
         int b0 = cl_chunk(p, j + 1), b1 = cl_chunk(p, j + 2);
         if (b0 == b1) continue;
         if (cl_claim(w, g)) { /* not begun: run here rather than wait */
-            int f_op = -1, f_status = 0;
-            int f = cl_blocks(p, b0, b1, &f_op, &f_status);
-            cl_fold(&failed, &op, &status, f, f_op, f_status);
+            int its_op = -1, its_status = 0;
+            int its_failed = cl_blocks(p, b0, b1, &its_op, &its_status);
+            cl_fold(&failed, &op, &status, its_failed, its_op, its_status);
             continue;
         }
         cl_wait(w, g);
